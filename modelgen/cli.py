@@ -1,0 +1,69 @@
+"""Command-line entry point: ``modelgen <command>``.
+
+Each command lives in its own module under ``modelgen.commands`` and is registered here.
+A :class:`modelgen.errors.UserError` becomes one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import click
+
+from .errors import UserError
+
+# command name -> module in modelgen.commands exposing a click command called ``command``
+_COMMANDS = {
+    "generate": "generate",
+    "docs": "docs",
+    "data": "data",
+    "fit": "fit",
+    "run": "run",
+}
+
+
+class _LazyGroup(click.Group):
+    """Imports a command's module only when that command is used (fast ``--help``)."""
+
+    def list_commands(self, ctx):
+        return sorted(_COMMANDS)
+
+    def get_command(self, ctx, name):
+        module_name = _COMMANDS.get(name)
+        if module_name is None:
+            return None
+        module = importlib.import_module(f"modelgen.commands.{module_name}")
+        return module.command
+
+
+@click.group(cls=_LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="modelgen")
+def cli():
+    """modelgen: brake-squeal stability under uncertain friction.
+
+    Derives the Method-of-Augmented-Dimensioning system of a brake model and a friction
+    law symbolically, generates fast evaluators, fits friction laws to measurements and
+    returns the probability of stability as a fuzzy number.
+    """
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        cli.main(args=argv, prog_name="modelgen", standalone_mode=False)
+    except UserError as exc:
+        click.echo(f"modelgen: {exc}", err=True)
+        return exc.exit_code
+    except click.exceptions.Abort:
+        click.echo("modelgen: aborted", err=True)
+        return 130
+    except click.ClickException as exc:
+        exc.show()
+        return 2 if isinstance(exc, click.UsageError) else exc.exit_code
+    except click.exceptions.Exit as exc:
+        return exc.exit_code
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

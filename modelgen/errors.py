@@ -1,0 +1,29 @@
+"""Errors that reach the user as one line and exit status 2 (never a traceback)."""
+
+from __future__ import annotations
+
+
+class UserError(Exception):
+    """A mistake in something the user handed us: a file, a field, a row, an argument.
+
+    The message must name the file, field or row. The CLI prints ``modelgen: <message>``
+    on one line and exits with status 2.
+    """
+
+    exit_code = 2
+
+    def __init__(self, message: str, *, source: str | None = None):
+        self.source = source
+        super().__init__(f"{source}: {message}" if source else message)
+
+
+class ModelFileError(UserError):
+    """A model-definition file is malformed, unsafe or inconsistent."""
+
+
+class DataFileError(UserError):
+    """A measurement file cannot be read or fails a file-level check."""
+
+
+class BuildError(RuntimeError):
+    """Compiling generated C code failed; carries the compiler's message."""
