@@ -1,0 +1,145 @@
+"""Loading a model: ``modelgen.load_model(name_or_path) -> Model``.
+
+A :class:`Model` is the checked spec of a composed model file plus, derived lazily, its
+:class:`~modelgen.symbolic.SymbolicModel`. Derivations are cached on disk under
+``paths.cache_dir()/symbolic`` keyed by the hash of the model files, the symbolic code
+version and the sympy version, so only the first load of a model pays for sympy.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import tempfile
+import tomllib
+from pathlib import Path
+
+from . import paths
+from .errors import UserError
+from .spec import ModelSpec, Parameter, read_model
+
+BACKENDS = ("auto", "numpy", "c", "reference")
+_MEMORY: dict[str, object] = {}
+
+
+class Model:
+    """A composed model: mechanics + friction law, ready to derive and evaluate."""
+
+    def __init__(self, spec: ModelSpec):
+        self.spec = spec
+        self.name = spec.name
+        self.title = spec.title
+        self.path = spec.path
+        self.parameter_info: dict[str, Parameter] = dict(spec.parameters)
+        self.parameters: dict[str, float] = {name: p.default for name, p in spec.parameters.items()}
+        self._symbolic = None
+
+    def __repr__(self) -> str:
+        return f"Model({self.name!r}, {self.path})"
+
+    @property
+    def symbolic(self):
+        """The :class:`~modelgen.symbolic.SymbolicModel` (disk-cached per spec hash)."""
+        if self._symbolic is None:
+            self._symbolic = _derive_cached(self.spec)
+        return self._symbolic
+
+    @property
+    def law(self):
+        """The friction law (:class:`~modelgen.symbolic.FrictionLaw`)."""
+        return self.symbolic.friction_law
+
+    def evaluator(self, backend: str = "auto"):
+        """An evaluator of this model's steady state, MAD matrices and eigenvalues.
+
+        ``"reference"``: the lambdified symbolic system. ``"numpy"``, ``"c"``, ``"auto"``:
+        the generated evaluators (``modelgen.codegen.evaluators``); while those are not
+        installed, the reference evaluator serves.
+        """
+        if backend not in BACKENDS:
+            raise UserError(f"unknown backend {backend!r} (choose from {', '.join(BACKENDS)})", source="evaluator")
+        if backend != "reference":
+            try:
+                from .codegen.evaluators import make_evaluator
+            except ModuleNotFoundError as exc:
+                if exc.name not in ("modelgen.codegen", "modelgen.codegen.evaluators"):
+                    raise
+            else:
+                return make_evaluator(self, backend)
+        from .reference import ReferenceEvaluator
+
+        return ReferenceEvaluator(self)
+
+
+def shipped_models() -> list[str]:
+    """Names of the composed models shipped in ``modelgen/models``."""
+    names = []
+    for path in sorted(paths.models_dir().glob("*.toml")):
+        try:
+            if "model" in tomllib.loads(path.read_text("utf-8")):
+                names.append(path.stem)
+        except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
+            continue
+    return names
+
+
+def resolve(name_or_path) -> Path:
+    """Path of a shipped model name or of a user's model file."""
+    text = str(name_or_path)
+    looks_like_path = isinstance(name_or_path, Path) or text.endswith(".toml") or os.sep in text
+    if looks_like_path:
+        path = Path(text).expanduser()
+        if not path.is_file():
+            raise UserError("model file not found", source=text)
+        return path
+    path = paths.models_dir() / f"{text}.toml"
+    if text in shipped_models():
+        return path
+    raise UserError(f"unknown model {text!r}; shipped models: {', '.join(shipped_models())} "
+                    "(or give the path of a .toml model file)")
+
+
+def load_model(name_or_path) -> Model:
+    """Load a shipped model by name (``"hoffmann_ostermeyer"``) or a model file by path."""
+    return Model(read_model(resolve(name_or_path)))
+
+
+def cache_path(spec: ModelSpec) -> Path:
+    """Where the derivation of ``spec`` is cached."""
+    import sympy
+
+    from .symbolic import SYMBOLIC_VERSION
+
+    key = f"{spec.name}-{spec.hash[:20]}-v{SYMBOLIC_VERSION}-sympy{sympy.__version__}.pickle"
+    return paths.cache_dir() / "symbolic" / key
+
+
+def _derive_cached(spec: ModelSpec):
+    from .symbolic import derive
+
+    path = cache_path(spec)
+    if str(path) in _MEMORY:
+        return _MEMORY[str(path)]
+    symbolic = None
+    if path.is_file():
+        try:
+            with path.open("rb") as handle:
+                symbolic = pickle.load(handle)
+        except Exception:  # a stale or truncated cache entry is rebuilt
+            symbolic = None
+    if symbolic is None:
+        symbolic = derive(spec)
+        _write_atomic(path, pickle.dumps(symbolic, protocol=pickle.HIGHEST_PROTOCOL))
+    _MEMORY[str(path)] = symbolic
+    return symbolic
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+        os.replace(tmp, path)
+    except OSError:
+        pass  # an unwritable cache only costs time

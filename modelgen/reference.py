@@ -1,0 +1,185 @@
+"""Reference evaluator: the symbolic model lambdified with NumPy (the oracle for codegen).
+
+Implements the evaluator API shared with the generated evaluators::
+
+    ev.parameter_names, ev.n_finite
+    ev.equilibrium(params)  -> {mad coord name: (N,)}
+    ev.matrices(params)     -> (M, D, K), each (N, n, n)
+    ev.state_matrix(params) -> (N, n_finite, n_finite)
+    ev.eigenvalues(params)  -> complex (N, n_finite), descending real part
+    ev.max_real(params)     -> (N,)
+    ev.validity(params)     -> (valid bool (N,), reason str (N,), "" where valid)
+
+``params`` maps names to scalars or 1-D arrays (:func:`modelgen.parameters.broadcast`).
+Sets whose steady state is invalid give NaN in every numeric output, never an exception.
+When the model has no closed-form equilibrium, it is found by a batched damped Newton
+iteration on the equilibrium residual, started from the model's guess.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import sympy as sp
+
+from .parameters import broadcast
+
+NEWTON_MAX_ITERATIONS = 60
+NEWTON_TOLERANCE = 1e-12
+
+
+def _vector_function(exprs, args):
+    """Lambdify a list of expressions into ``f(columns, n) -> (len(exprs), n)`` float64."""
+    exprs = list(exprs)
+    if not exprs:
+        return lambda columns, n: np.empty((0, n))
+    fn = sp.lambdify(args, exprs, modules="numpy", cse=True)
+
+    def call(columns, n):
+        with np.errstate(all="ignore"):
+            values = fn(*columns)
+        out = np.empty((len(exprs), n))
+        for row, value in zip(out, values):
+            row[...] = np.real_if_close(np.asarray(value))
+        return out
+
+    return call
+
+
+class ReferenceEvaluator:
+    """Lambdified evaluator of one :class:`modelgen.model.Model`'s symbolic system."""
+
+    backend = "reference"
+
+    def __init__(self, model):
+        sym = model.symbolic
+        self.model_name = model.name
+        self.parameter_names = tuple(model.parameters)
+        self.defaults = dict(model.parameters)
+        self.n_finite = sym.n_finite
+        self.state_names = tuple(str(s) for s in sym.mad_coords)
+        self._n_mad = len(sym.mad_coords)
+        params, eqs = sym.params, sym.equilibrium_symbols
+        both = list(params) + list(eqs)
+        if sym.equilibrium is not None:
+            self._closed = _vector_function([sym.equilibrium[e] for e in eqs], params)
+        else:
+            self._closed = None
+            residual = sym.equilibrium_residual
+            self._residual = _vector_function(list(residual), both)
+            self._jacobian = _vector_function(list(residual.jacobian(eqs)), both)
+            self._guess = _vector_function([sym.equilibrium_guess[e] for e in eqs], params)
+        self._mdk = _vector_function(list(sym.M) + list(sym.D) + list(sym.K), both)
+        self._A = _vector_function(list(sym.A), both)
+        self._reasons = [reason for reason, _ in sym.validity]
+        self._conditions = _vector_function([expr for _, expr in sym.validity], both)
+
+    # ------------------------------------------------------------------ internals
+
+    def _params(self, params) -> np.ndarray:
+        return broadcast(self.parameter_names, self.defaults, params)
+
+    def _steady(self, P: np.ndarray):
+        """Equilibrium (n_mad, N) with NaN columns where invalid, plus (valid, reason)."""
+        n = P.shape[1]
+        reason = np.full(n, "", dtype=object)
+        if self._closed is not None:
+            X = self._closed(P, n)
+        else:
+            X, converged = self._newton(P)
+            reason[~converged] = "steady state not found (Newton did not converge)"
+        bad = ~np.all(np.isfinite(X), axis=0) & (reason == "")
+        reason[bad] = "no real steady state"
+        conditions = self._conditions(np.vstack([P, X]), n)
+        for text, values in zip(self._reasons, conditions):
+            failing = (reason == "") & ~(values > 0)
+            reason[failing] = text
+        valid = reason == ""
+        X[:, ~valid] = np.nan
+        return X, valid, reason.astype(str)
+
+    def _newton(self, P: np.ndarray):
+        n, k = P.shape[1], self._n_mad
+        X = self._guess(P, n)
+        norm = lambda R: np.max(np.abs(R), axis=0)  # noqa: E731
+        R = self._residual(np.vstack([P, X]), n)
+        scale = 1.0 + np.max(np.abs(P), axis=0)
+        for _ in range(NEWTON_MAX_ITERATIONS):
+            active = ~(norm(R) <= NEWTON_TOLERANCE * scale)
+            if not active.any():
+                break
+            J = self._jacobian(np.vstack([P, X]), n).reshape(k, k, n).transpose(2, 0, 1)
+            step = np.zeros_like(X)
+            idx = np.flatnonzero(active & np.all(np.isfinite(J), axis=(1, 2)))
+            if idx.size:
+                with np.errstate(all="ignore"):
+                    try:
+                        step[:, idx] = -np.linalg.solve(J[idx], R[:, idx].T[..., None])[..., 0].T
+                    except np.linalg.LinAlgError:
+                        step[:, idx] = -np.einsum("nij,jn->in", np.linalg.pinv(J[idx]), R[:, idx])
+            t = np.ones(n)
+            for _ in range(12):  # backtracking: accept when the residual norm decreases
+                trial = X + t * step
+                R_trial = self._residual(np.vstack([P, trial]), n)
+                better = norm(R_trial) < norm(R)
+                if better.all() or not active.any():
+                    break
+                t = np.where(better | ~active, t, t / 2)
+            accept = active & (norm(R_trial) <= norm(R))
+            X[:, accept] = trial[:, accept]
+            R[:, accept] = R_trial[:, accept]
+        converged = norm(R) <= 1e-9 * scale
+        return X, converged
+
+    # ------------------------------------------------------------------ API
+
+    def equilibrium(self, params=None) -> dict[str, np.ndarray]:
+        """Steady state per set: mad coord name -> (N,); NaN where invalid."""
+        X, _, _ = self._steady(self._params(params))
+        return {name: X[i].copy() for i, name in enumerate(self.state_names)}
+
+    def validity(self, params=None):
+        """(valid bool (N,), reason str (N,)) -- the first failed condition, "" where valid."""
+        _, valid, reason = self._steady(self._params(params))
+        return valid, reason
+
+    def matrices(self, params=None):
+        """MAD matrices (M, D, K) at the steady state, each (N, n, n) with n = len(mad coords)."""
+        P = self._params(params)
+        X, valid, _ = self._steady(P)
+        n, k = P.shape[1], self._n_mad
+        values = self._mdk(np.vstack([P, X]), n)
+        values[:, ~valid] = np.nan
+        M, D, K = (values[i * k * k:(i + 1) * k * k].reshape(k, k, n).transpose(2, 0, 1) for i in range(3))
+        return M.copy(), D.copy(), K.copy()
+
+    def state_matrix(self, params=None) -> np.ndarray:
+        """First-order state matrix A (N, n_finite, n_finite) of the linearised system."""
+        P = self._params(params)
+        X, valid, _ = self._steady(P)
+        n, f = P.shape[1], self.n_finite
+        values = self._A(np.vstack([P, X]), n)
+        values[:, ~valid] = np.nan
+        return values.reshape(f, f, n).transpose(2, 0, 1).copy()
+
+    def eigenvalues(self, params=None) -> np.ndarray:
+        """Finite eigenvalues, complex (N, n_finite), sorted by descending real part."""
+        A = self.state_matrix(params)
+        out = np.full(A.shape[:2], np.nan + 0j)
+        ok = np.all(np.isfinite(A), axis=(1, 2))
+        if ok.any():
+            out[ok] = sort_eigenvalues(np.linalg.eigvals(A[ok]))
+        return out
+
+    def max_real(self, params=None) -> np.ndarray:
+        """Largest real part of the finite eigenvalues, (N,); stable iff < 0."""
+        return self.eigenvalues(params)[:, 0].real.copy()
+
+    def is_stable(self, params=None) -> np.ndarray:
+        """bool (N,): every finite eigenvalue has a negative real part (False where invalid)."""
+        return self.max_real(params) < 0
+
+
+def sort_eigenvalues(values: np.ndarray) -> np.ndarray:
+    """Sort each row by descending real part (ties: positive imaginary part first)."""
+    order = np.lexsort((-values.imag, -values.real), axis=-1)
+    return np.take_along_axis(values, order, axis=-1)

@@ -1,0 +1,470 @@
+"""Model-definition files (TOML) -> :class:`ModelSpec`, checked but not yet symbolic.
+
+Three kinds of file (see ``docs/model-files.md``):
+
+* a **mechanics** file (``[mechanics]``): parameters, definitions, coordinates with a
+  mass and a force expression, the contact quantities it provides (``[contact]``), the
+  friction coefficient it needs from a law (``[friction] coefficient``), algebraic
+  coordinates with a residual, and validity conditions;
+* a **friction-law** file (``[law]``): parameters, definitions, first-order states with
+  rate expressions, the contact quantities it uses (``inputs``), the coefficient it
+  supplies and the measurement-column mapping (``[measured]``);
+* a **composed model** (``[model]``): name, title, ``mechanics`` and ``friction`` paths
+  (relative to the composed file) and optional ``[defaults]`` overrides.
+
+Every expression is parsed by :mod:`modelgen.expressions` (never evaluated); every
+mistake is a one-line :class:`ModelFileError` naming the file and the key. No sympy is
+imported here, so loading a model is fast.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import expressions
+from .errors import ModelFileError
+
+_IDENT_HINT = "a name of letters, digits and '_' not starting with a digit or '__'"
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One model parameter: default value, unit (text) and a one-line description."""
+
+    name: str
+    default: float
+    unit: str
+    description: str
+    source: str = ""
+
+
+@dataclass(frozen=True)
+class Coordinate:
+    """A mechanical degree of freedom ``mass * x'' = force``; trees from :mod:`expressions`."""
+
+    name: str
+    mass: tuple
+    force: tuple
+    unit: str = ""
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class Algebraic:
+    """An algebraic coordinate (e.g. the friction force ``F_r``) fixed by ``residual = 0``."""
+
+    name: str
+    residual: tuple
+    unit: str = ""
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class State:
+    """A first-order friction state ``state' = rate``."""
+
+    name: str
+    rate: tuple
+    unit: str = ""
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class Condition:
+    """A validity condition ``tree > 0`` as written (``text``) with its failure reason."""
+
+    text: str
+    tree: tuple
+    reason: str
+    source: str = ""
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """A named expression (definition or contact quantity)."""
+
+    name: str
+    tree: tuple
+    text: str
+    unit: str = ""
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class MechanicsSpec:
+    name: str
+    title: str
+    path: Path
+    parameters: dict[str, Parameter]
+    definitions: dict[str, Quantity]
+    coordinates: tuple[Coordinate, ...]
+    contact: dict[str, Quantity]
+    coefficient: str
+    algebraic: tuple[Algebraic, ...]
+    validity: tuple[Condition, ...]
+    document: dict = field(repr=False, default_factory=dict)
+
+
+@dataclass(frozen=True)
+class LawSpec:
+    name: str
+    title: str
+    path: Path
+    parameters: dict[str, Parameter]
+    inputs: tuple[str, ...]
+    definitions: dict[str, Quantity]
+    states: tuple[State, ...]
+    coefficient: tuple
+    coefficient_text: str
+    measured: dict[str, str]
+    validity: tuple[Condition, ...]
+    document: dict = field(repr=False, default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """A composed model: mechanics + friction law + default overrides.
+
+    ``files``: (composed file, mechanics file, law file); ``hash``: sha256 hex over the
+    bytes of those files; ``parameters``: name -> :class:`Parameter`, mechanics first
+    then law, with the composed file's ``[defaults]`` applied.
+    """
+
+    name: str
+    title: str
+    path: Path
+    files: tuple[Path, ...]
+    hash: str
+    mechanics: MechanicsSpec
+    law: LawSpec
+    parameters: dict[str, Parameter]
+    overrides: dict[str, float]
+    document: dict = field(repr=False, default_factory=dict)
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def read_toml(path: Path) -> dict:
+    """Parse a TOML file; a syntax error or unreadable file is one :class:`ModelFileError`."""
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise ModelFileError(f"cannot read model file: {exc.strerror}", source=str(path)) from None
+    try:
+        return tomllib.loads(data.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ModelFileError("model file is not UTF-8 text", source=str(path)) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelFileError(f"malformed TOML: {exc}", source=str(path)) from None
+
+
+class _File:
+    """Helpers that read typed fields out of one TOML document with precise errors."""
+
+    def __init__(self, path: Path, document: dict):
+        self.path = path
+        self.source = str(path)
+        self.doc = document
+
+    def fail(self, key: str, message: str) -> ModelFileError:
+        return ModelFileError(f"key {key!r}: {message}", source=self.source)
+
+    def table(self, key: str, required: bool = False) -> dict:
+        node = self.doc
+        for part in key.split("."):
+            if not isinstance(node, dict) or part not in node:
+                if required:
+                    raise self.fail(key, "missing table")
+                return {}
+            node = node[part]
+        if not isinstance(node, dict):
+            raise self.fail(key, f"expected a table, got {type(node).__name__}")
+        return node
+
+    def text(self, table: dict, key: str, where: str, required: bool = True, default: str = "") -> str:
+        if key not in table:
+            if required:
+                raise self.fail(f"{where}.{key}", "missing")
+            return default
+        value = table[key]
+        if not isinstance(value, str):
+            raise self.fail(f"{where}.{key}", f"expected a string, got {type(value).__name__}")
+        return value
+
+    def ident(self, name: str, where: str) -> str:
+        if not (name.isidentifier() and not name.startswith("__")) or name in expressions.FUNCTIONS or name == "dot":
+            raise self.fail(where, f"{name!r} is not a usable name ({_IDENT_HINT}, not a function name)")
+        return name
+
+    def unknown_keys(self, table: dict, allowed: set[str], where: str) -> None:
+        extra = sorted(set(table) - allowed)
+        if extra:
+            raise self.fail(f"{where}.{extra[0]}" if where else extra[0],
+                            f"unknown key (allowed here: {', '.join(sorted(allowed))})")
+
+    def parameters(self, key: str = "parameters") -> dict[str, Parameter]:
+        out: dict[str, Parameter] = {}
+        for name, entry in self.table(key).items():
+            where = f"{key}.{name}"
+            self.ident(name, where)
+            if not isinstance(entry, dict):
+                raise self.fail(where, "expected a table {default = ..., unit = ..., description = ...}")
+            self.unknown_keys(entry, {"default", "unit", "description"}, where)
+            if "default" not in entry:
+                raise self.fail(f"{where}.default", "missing")
+            out[name] = Parameter(name, self.number(entry["default"], f"{where}.default"),
+                                  self.text(entry, "unit", where), self.text(entry, "description", where),
+                                  self.source)
+        return out
+
+    def number(self, value, where: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise self.fail(where, f"expected a finite number, got {value!r}")
+        return float(value)
+
+    def definitions(self, key: str, names: set[str], coordinates: set[str]) -> dict[str, Quantity]:
+        """Definitions in file order; each may use only names declared above it."""
+        table = self.table(key)
+        pending = {name: f"{key}.{name}" for name in table}
+        out: dict[str, Quantity] = {}
+        for name, value in table.items():
+            where = f"{key}.{name}"
+            self.ident(name, where)
+            if name in names:
+                raise self.fail(where, f"{name!r} is already declared")
+            del pending[name]
+            text, unit, description = self.expression_entry(value, where)
+            tree = expressions.parse(text, source=self.source, key=where, names=names, coordinates=coordinates,
+                                     later=pending)
+            out[name] = Quantity(name, tree, text, unit, description)
+            names.add(name)
+        return out
+
+    def expression_entry(self, value, where: str) -> tuple[str, str, str]:
+        """``"expr"`` or ``{expression = "expr", unit = ..., description = ...}``."""
+        if isinstance(value, str):
+            return value, "", ""
+        if isinstance(value, dict):
+            self.unknown_keys(value, {"expression", "unit", "description"}, where)
+            return (self.text(value, "expression", where), self.text(value, "unit", where, False),
+                    self.text(value, "description", where, False))
+        raise self.fail(where, f"expected an expression string or table, got {type(value).__name__}")
+
+    def conditions(self, names: set[str], coordinates: set[str]) -> tuple[Condition, ...]:
+        entries = self.doc.get("validity", [])
+        if not isinstance(entries, list):
+            raise self.fail("validity", "expected an array of tables [[validity]]")
+        out = []
+        for index, entry in enumerate(entries):
+            where = f"validity[{index}]"
+            if not isinstance(entry, dict):
+                raise self.fail(where, "expected a table {condition = ..., reason = ...}")
+            self.unknown_keys(entry, {"condition", "reason"}, where)
+            text = self.text(entry, "condition", where)
+            tree = expressions.parse_condition(text, source=self.source, key=f"{where}.condition", names=names,
+                                               coordinates=coordinates)
+            reason = self.text(entry, "reason", where, required=False, default=f"violates {text}")
+            out.append(Condition(text, tree, reason, self.source))
+        return tuple(out)
+
+
+def _declare(file: _File, names: set[str], new: list[str] | dict, where: str) -> None:
+    for name in new:
+        file.ident(name, f"{where}.{name}")
+        if name in names:
+            raise file.fail(f"{where}.{name}", f"{name!r} is already declared")
+        names.add(name)
+
+
+# --------------------------------------------------------------------------- mechanics
+
+
+def read_mechanics(path: Path) -> MechanicsSpec:
+    """Read and check a mechanics file (see module doc)."""
+    file = _File(path, read_toml(path))
+    file.unknown_keys(file.doc, {"mechanics", "parameters", "definitions", "coordinates", "contact", "friction",
+                                 "algebraic", "validity"}, "")
+    head = file.table("mechanics", required=True)
+    file.unknown_keys(head, {"name", "title", "description", "reference"}, "mechanics")
+    name = file.ident(file.text(head, "name", "mechanics"), "mechanics.name")
+    parameters = file.parameters()
+    names = set(parameters)
+
+    coord_table = file.table("coordinates", required=True)
+    if not coord_table:
+        raise file.fail("coordinates", "declare at least one coordinate")
+    coordinates = set(coord_table)
+    _declare(file, names, coord_table, "coordinates")
+    algebraic_table = file.table("algebraic")
+    friction = file.table("friction")
+    file.unknown_keys(friction, {"coefficient"}, "friction")
+    coefficient = file.ident(file.text(friction, "coefficient", "friction", required=bool(algebraic_table),
+                                       default=""), "friction.coefficient") if friction or algebraic_table else ""
+
+    definitions = file.definitions("definitions", names, coordinates)
+    contact_names = set(names)
+    contact = {}
+    for qname, value in file.table("contact").items():
+        where = f"contact.{qname}"
+        file.ident(qname, where)
+        if qname in names:
+            raise file.fail(where, f"{qname!r} is already declared")
+        text, unit, description = file.expression_entry(value, where)
+        tree = expressions.parse(text, source=file.source, key=where, names=contact_names, coordinates=coordinates)
+        contact[qname] = Quantity(qname, tree, text, unit, description)
+    names |= set(contact)
+    _declare(file, names, algebraic_table, "algebraic")
+    if coefficient:
+        _declare(file, names, [coefficient], "friction.coefficient")
+
+    coords = []
+    for cname, entry in coord_table.items():
+        where = f"coordinates.{cname}"
+        if not isinstance(entry, dict):
+            raise file.fail(where, "expected a table {mass = ..., force = ...}")
+        file.unknown_keys(entry, {"mass", "force", "unit", "description"}, where)
+        mass = expressions.parse(file.text(entry, "mass", where), source=file.source, key=f"{where}.mass",
+                                 names=set(parameters) | set(definitions))
+        force = expressions.parse(file.text(entry, "force", where), source=file.source, key=f"{where}.force",
+                                  names=names, coordinates=coordinates)
+        coords.append(Coordinate(cname, mass, force, file.text(entry, "unit", where, False),
+                                 file.text(entry, "description", where, False)))
+    algebraic = []
+    for aname, entry in algebraic_table.items():
+        where = f"algebraic.{aname}"
+        if not isinstance(entry, dict):
+            raise file.fail(where, "expected a table {residual = ...}")
+        file.unknown_keys(entry, {"residual", "unit", "description"}, where)
+        residual = expressions.parse(file.text(entry, "residual", where), source=file.source,
+                                     key=f"{where}.residual", names=names, coordinates=coordinates)
+        if aname not in expressions.names_in(residual):
+            raise file.fail(f"{where}.residual", f"the residual must contain {aname!r}")
+        algebraic.append(Algebraic(aname, residual, file.text(entry, "unit", where, False),
+                                   file.text(entry, "description", where, False)))
+    validity = file.conditions(names - set(algebraic_table) - {coefficient}, coordinates)
+    return MechanicsSpec(name, file.text(head, "title", "mechanics", False, name), path, parameters, definitions,
+                         tuple(coords), contact, coefficient, tuple(algebraic), validity, file.doc)
+
+
+# --------------------------------------------------------------------------- friction law
+
+
+def read_law(path: Path) -> LawSpec:
+    """Read and check a friction-law file (see module doc)."""
+    file = _File(path, read_toml(path))
+    file.unknown_keys(file.doc, {"law", "parameters", "definitions", "states", "measured", "validity"}, "")
+    head = file.table("law", required=True)
+    file.unknown_keys(head, {"name", "title", "description", "reference", "inputs", "coefficient"}, "law")
+    name = file.ident(file.text(head, "name", "law"), "law.name")
+    parameters = file.parameters()
+    names = set(parameters)
+    inputs = head.get("inputs", [])
+    if not isinstance(inputs, list) or not all(isinstance(item, str) for item in inputs):
+        raise file.fail("law.inputs", "expected an array of contact-quantity names, e.g. [\"F_n\", \"v_r\"]")
+    _declare(file, names, inputs, "law.inputs")
+    state_table = file.table("states")
+    _declare(file, names, state_table, "states")
+    definitions = file.definitions("definitions", names, set())
+    states = []
+    for sname, entry in state_table.items():
+        where = f"states.{sname}"
+        if not isinstance(entry, dict):
+            raise file.fail(where, "expected a table {rate = ...}")
+        file.unknown_keys(entry, {"rate", "unit", "description"}, where)
+        rate = expressions.parse(file.text(entry, "rate", where), source=file.source, key=f"{where}.rate",
+                                 names=names)
+        states.append(State(sname, rate, file.text(entry, "unit", where, False),
+                            file.text(entry, "description", where, False)))
+    coefficient_text = file.text(head, "coefficient", "law")
+    coefficient = expressions.parse(coefficient_text, source=file.source, key="law.coefficient", names=names)
+    measured = {}
+    for symbol, column in file.table("measured").items():
+        where = f"measured.{symbol}"
+        if symbol not in names:
+            raise file.fail(where, f"unknown name {symbol!r} (map a state, parameter or input to a column)")
+        if not isinstance(column, str) or not column:
+            raise file.fail(where, "expected a column name string")
+        measured[symbol] = column
+    validity = file.conditions(names, set())
+    return LawSpec(name, file.text(head, "title", "law", False, name), path, parameters, tuple(inputs), definitions,
+                   tuple(states), coefficient, coefficient_text, measured, validity, file.doc)
+
+
+# --------------------------------------------------------------------------- composed model
+
+
+def read_model(path: Path) -> ModelSpec:
+    """Read a composed model file and the mechanics and law files it names."""
+    path = Path(path).resolve()
+    file = _File(path, read_toml(path))
+    if "model" not in file.doc and ("mechanics" in file.doc or "law" in file.doc):
+        kind = "mechanics" if "mechanics" in file.doc else "friction-law"
+        raise file.fail("model", f"this is a {kind} file; load a composed model file with a [model] table "
+                                 "naming mechanics and friction")
+    file.unknown_keys(file.doc, {"model", "defaults"}, "")
+    head = file.table("model", required=True)
+    file.unknown_keys(head, {"name", "title", "description", "mechanics", "friction"}, "model")
+    name = file.ident(file.text(head, "name", "model"), "model.name")
+    mech_path = _beside(file, head, "mechanics")
+    law_path = _beside(file, head, "friction")
+    mechanics = read_mechanics(mech_path)
+    law = read_law(law_path)
+    _check_composition(file, mechanics, law)
+
+    parameters = dict(mechanics.parameters)
+    parameters.update(law.parameters)
+    overrides = {}
+    for pname, value in file.table("defaults").items():
+        where = f"defaults.{pname}"
+        if pname not in parameters:
+            raise file.fail(where, f"unknown parameter {pname!r} (parameters: {', '.join(parameters)})")
+        overrides[pname] = file.number(value, where)
+        old = parameters[pname]
+        parameters[pname] = Parameter(old.name, overrides[pname], old.unit, old.description, file.source)
+    files = (path, mech_path, law_path)
+    return ModelSpec(name, file.text(head, "title", "model", False, name), path, files, spec_hash(files), mechanics,
+                     law, parameters, overrides, file.doc)
+
+
+def _beside(file: _File, head: dict, key: str) -> Path:
+    relative = file.text(head, key, "model")
+    target = (file.path.parent / relative).resolve()
+    if not target.is_file():
+        raise file.fail(f"model.{key}", f"file {relative!r} not found beside the model file ({target})")
+    return target
+
+
+def _check_composition(file: _File, mechanics: MechanicsSpec, law: LawSpec) -> None:
+    law_file = _File(law.path, law.document)
+    missing = [q for q in law.inputs if q not in mechanics.contact]
+    if missing:
+        provided = ", ".join(mechanics.contact) or "none"
+        raise law_file.fail("law.inputs", f"the law uses contact quantity {missing[0]!r} which mechanics "
+                                          f"{mechanics.name!r} ({mechanics.path.name}) does not provide "
+                                          f"(provides: {provided})")
+    if not mechanics.coefficient:
+        raise ModelFileError(f"key 'friction.coefficient': mechanics {mechanics.name!r} declares no friction "
+                             "coefficient for the law to supply", source=str(mechanics.path))
+    mech_names = (set(mechanics.parameters) | set(mechanics.definitions) | {c.name for c in mechanics.coordinates}
+                  | {a.name for a in mechanics.algebraic})
+    for kind, names in (("parameter", law.parameters), ("definition", law.definitions),
+                        ("state", [s.name for s in law.states])):
+        for name in names:
+            if name in mech_names or (name in mechanics.contact):
+                raise law_file.fail(f"{kind}s.{name}" if kind != "definition" else f"definitions.{name}",
+                                    f"{kind} {name!r} clashes with a name of mechanics {mechanics.name!r}")
+
+
+def spec_hash(files) -> str:
+    """sha256 hex over the bytes of the given files (length-prefixed, in order)."""
+    digest = hashlib.sha256()
+    for path in files:
+        data = Path(path).read_bytes()
+        digest.update(len(data).to_bytes(8, "little"))
+        digest.update(data)
+    return digest.hexdigest()

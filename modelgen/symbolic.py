@@ -1,0 +1,457 @@
+"""Symbolic derivation: ModelSpec -> SymbolicModel (sympy).
+
+From the parsed files this module builds
+
+* the nonlinear first-order system ``y' = f(y, p)`` with ``y = (coords, velocities,
+  friction states)``, algebraic coordinates (the friction force) eliminated;
+* the steady-sliding equilibrium (all rates zero, velocities zero): in closed form when
+  the equations reduce to one polynomial of degree <= 2 after eliminating linear
+  unknowns, with the branch chosen by the declared validity conditions at the defaults;
+  otherwise ``equilibrium = None`` and a residual plus a start guess for Newton;
+* the MAD second-order form ``M X'' + D X' + K X = 0`` of the paper's eq. (1) over
+  ``X = (coords, algebraic, friction states)``, the coupling terms, and the first-order
+  state matrix ``A`` whose eigenvalues are the finite eigenvalues of the MAD pencil.
+
+Declared conditions ``Q > 0`` on a contact quantity ``Q`` (``F_n > 0``, ``v_r > 0``) are
+assumptions of the steady-sliding branch: equilibrium and linearisation treat ``Q`` as
+a positive symbol, so ``abs(F_n*v_r)`` becomes ``F_n*v_r`` and ``sign(...)`` becomes 1.
+The nonlinear ``rhs`` keeps the expressions as written.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import sympy as sp
+
+from . import expressions
+from .errors import ModelFileError
+from .spec import ModelSpec
+
+#: bump when the derivation changes; part of the on-disk cache key
+SYMBOLIC_VERSION = 1
+
+
+@dataclass
+class FrictionLaw:
+    """The friction law of a model, as the identification and simulation code needs it.
+
+    ``rates``: Matrix (n_states, 1) of d(states)/dt in states, inputs and params;
+    ``coefficient``: the coefficient of friction (a state or a parameter expression);
+    ``measured``: symbol name -> measurement column.
+    """
+
+    name: str
+    title: str
+    params: tuple
+    states: tuple
+    inputs: tuple
+    rates: sp.Matrix
+    coefficient: sp.Expr
+    measured: dict[str, str]
+    definitions: dict = field(default_factory=dict)
+
+
+@dataclass
+class SymbolicModel:
+    """Everything derived from one model (see INTERFACES: symbolic core).
+
+    Shapes: ``rhs`` (n_states, 1); ``M, D, K`` (n_mad, n_mad) over ``mad_coords``;
+    ``A`` (n_finite, n_finite) over ``states``; coupling matrices rows = friction
+    states (or coords for ``df_x_dmu``), columns = coords (or the coefficient).
+    """
+
+    name: str
+    params: tuple
+    coords: tuple
+    velocities: tuple
+    algebraic: tuple
+    friction_states: tuple
+    mad_coords: tuple
+    states: tuple
+    rhs: sp.Matrix
+    equilibrium_symbols: tuple
+    equilibrium: dict | None
+    equilibrium_residual: sp.Matrix
+    equilibrium_guess: dict
+    validity: list
+    M: sp.Matrix
+    D: sp.Matrix
+    K: sp.Matrix
+    A: sp.Matrix
+    coupling: dict
+    n_finite: int
+    friction_law: FrictionLaw
+    # extensions used by the docs page and tests
+    contact: dict = field(default_factory=dict)        # name -> expr in coords/velocities/params
+    definitions: dict = field(default_factory=dict)    # name -> expr (mechanics + law)
+    equations: dict = field(default_factory=dict)      # "forces", "residuals", "masses", "coefficient"
+    equilibrium_notes: list = field(default_factory=list)
+    # closed form as ordered steps (eq. symbol, expr in params and earlier eq. symbols)
+    equilibrium_chain: list = field(default_factory=list)
+    parameter_defaults: dict = field(default_factory=dict)  # Symbol -> default value
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        return tuple(str(p) for p in self.params)
+
+    def at_equilibrium(self) -> dict:
+        """Substitution mad coord -> equilibrium symbol, velocities -> 0."""
+        sub = dict(zip(self.mad_coords, self.equilibrium_symbols))
+        sub.update({v: 0 for v in self.velocities})
+        return sub
+
+
+def _real(name: str) -> sp.Symbol:
+    return sp.Symbol(name, real=True)
+
+
+def derive(spec: ModelSpec) -> SymbolicModel:
+    """Derive the :class:`SymbolicModel` of a composed model spec."""
+    mech, law = spec.mechanics, spec.law
+    params = tuple(_real(name) for name in spec.parameters)
+    psym = dict(zip(spec.parameters, params))
+    coords = tuple(_real(c.name) for c in mech.coordinates)
+    velocities = tuple(_real(f"{c.name}_dot") for c in mech.coordinates)
+    vel_of = {c.name: v for c, v in zip(mech.coordinates, velocities)}
+    algebraic = tuple(_real(a.name) for a in mech.algebraic)
+    fstates = tuple(_real(s.name) for s in law.states)
+    inputs = tuple(_real(name) for name in law.inputs)
+    placeholder = _real(mech.coefficient)
+
+    # mechanics namespace: definitions expand in place
+    ns_mech = {name: psym[name] for name in mech.parameters}
+    ns_mech.update({c.name: s for c, s in zip(mech.coordinates, coords)})
+    definitions = {}
+    for name, q in mech.definitions.items():
+        ns_mech[name] = definitions[name] = expressions.to_sympy(q.tree, ns_mech, vel_of)
+    contact = {name: expressions.to_sympy(q.tree, ns_mech, vel_of) for name, q in mech.contact.items()}
+    contact_sym = {name: _real(name) for name in mech.contact}
+    # positive stand-ins for contact quantities declared "> 0" (steady-sliding branch)
+    positive = {name: sp.Symbol(f"{name}__pos", positive=True) for name in _positive_contact(mech)}
+
+    ns_law = {name: psym[name] for name in law.parameters}
+    ns_law.update(dict(zip(law.inputs, inputs)))
+    ns_law.update({s.name: sym for s, sym in zip(law.states, fstates)})
+    law_defs = {}
+    for name, q in law.definitions.items():
+        ns_law[name] = law_defs[name] = expressions.to_sympy(q.tree, ns_law)
+    rates_law = sp.Matrix([expressions.to_sympy(s.rate, ns_law) for s in law.states]) if fstates else sp.zeros(0, 1)
+    coefficient_law = expressions.to_sympy(law.coefficient, ns_law)
+    definitions.update(law_defs)
+
+    law_obj = FrictionLaw(
+        name=law.name, title=law.title, params=tuple(psym[n] for n in law.parameters), states=fstates,
+        inputs=inputs, rates=rates_law, coefficient=coefficient_law, measured=dict(law.measured),
+        definitions=law_defs,
+    )
+
+    def mech_expr(tree, contact_values):
+        ns = dict(ns_mech)
+        ns.update(contact_values)
+        ns.update({a.name: s for a, s in zip(mech.algebraic, algebraic)})
+        ns[mech.coefficient] = placeholder
+        return expressions.to_sympy(tree, ns, vel_of)
+
+    def compose(contact_values):
+        """Forces, residuals, rates and coefficient with the law plugged in."""
+        input_values = {sym: contact_values[name] for name, sym in zip(law.inputs, inputs)}
+        coefficient = coefficient_law.subs(input_values)
+        forces = [mech_expr(c.force, contact_values).subs(placeholder, coefficient) for c in mech.coordinates]
+        residuals = [mech_expr(a.residual, contact_values).subs(placeholder, coefficient) for a in mech.algebraic]
+        rates = [rate.subs(input_values) for rate in rates_law]
+        return forces, residuals, rates, coefficient
+
+    masses = [expressions.to_sympy(c.mass, ns_mech) for c in mech.coordinates]
+    forces, residuals, rates, coefficient = compose(contact)
+    # assumed (steady-sliding) form: contact quantities positive, then expanded
+    forces_p, residuals_p, rates_p, _ = compose({**contact, **positive})
+    back = {positive[name]: contact[name] for name in positive}
+    forces_a = [f.subs(back) for f in forces_p]
+    residuals_a = [r.subs(back) for r in residuals_p]
+    rates_a = [r.subs(back) for r in rates_p]
+
+    eliminated = _solve_algebraic(mech, algebraic, residuals)
+    eliminated_a = _solve_algebraic(mech, algebraic, residuals_a)
+    accel = [sp.simplify(f.subs(eliminated) / m) for f, m in zip(forces, masses)]
+    rhs = sp.Matrix(list(velocities) + accel + [r.subs(eliminated) for r in rates])
+    rhs_a = sp.Matrix(list(velocities) + [sp.simplify(f.subs(eliminated_a) / m) for f, m in zip(forces_a, masses)]
+                      + [r.subs(eliminated_a) for r in rates_a])
+
+    mad = coords + algebraic + fstates
+    eq_syms = tuple(_real(f"{s}_0") for s in mad)
+    defaults = {psym[name]: p.default for name, p in spec.parameters.items()}
+    at_rest = {v: 0 for v in velocities}
+    equations = [f.subs(at_rest) for f in forces_a] + [r.subs(at_rest) for r in residuals_a] + \
+                [r.subs(at_rest) for r in rates_a]
+    to_eq = dict(zip(mad, eq_syms))
+
+    conditions = []
+    for cond in list(mech.validity) + list(law.validity):
+        ns = dict(ns_mech)
+        ns.update(contact)
+        ns.update(ns_law)
+        ns.update({name: sym for name, sym in zip(law.inputs, inputs)})
+        expr = expressions.to_sympy(cond.tree, ns, vel_of)
+        expr = expr.subs({sym: contact[name] for name, sym in zip(law.inputs, inputs)})
+        conditions.append((cond.reason, sp.simplify(expr.subs(at_rest).subs(to_eq))))
+
+    solution, chain, notes, extra = _solve_equilibrium(equations, list(mad), defaults, conditions, to_eq, spec, coords,
+                                                 _contact_coords(contact, coords, velocities))
+    residual = sp.Matrix(equations).subs(to_eq)
+    if solution is not None:
+        equilibrium = {to_eq[s]: sp.simplify(solution[s]) for s in mad}
+        guess = dict(equilibrium)
+        chain = [(to_eq[u], sp.simplify(value.subs(to_eq))) for u, value in chain]
+    else:
+        equilibrium = None
+        chain = []
+        guess = _linear_guess(residual, eq_syms)
+    validity = conditions + extra
+
+    M, D, K = _mad_matrices(masses, forces_a, residuals_a, rates_a, coords, velocities, algebraic, fstates)
+    sub_eq = dict(to_eq)
+    sub_eq.update(at_rest)
+    M, D, K = (sp.simplify(mat.subs(sub_eq)) for mat in (M, D, K))
+    states = coords + velocities + fstates
+    A = sp.simplify(rhs_a.jacobian(states).subs(sub_eq))
+
+    rates_m = sp.Matrix(rates_a) if fstates else sp.zeros(0, 1)
+    forces_mu = sp.Matrix([mech_expr(c.force, {**contact, **positive}) for c in mech.coordinates])
+    forces_mu = forces_mu.subs(_solve_algebraic(mech, algebraic, [mech_expr(a.residual, {**contact, **positive})
+                                                                   for a in mech.algebraic])).subs(back)
+    coupling = {
+        "df_mu_dxdot": _jac(rates_m, velocities, len(fstates)).subs(sub_eq),
+        "df_mu_dx": _jac(rates_m, coords, len(fstates)).subs(sub_eq),
+        "df_mu_dmu": _jac(rates_m, fstates, len(fstates)).subs(sub_eq),
+        "df_x_dmu": forces_mu.jacobian([placeholder]).subs(placeholder, coefficient).subs(sub_eq),
+    }
+    coupling = {key: sp.simplify(value) for key, value in coupling.items()}
+
+    return SymbolicModel(
+        name=spec.name, params=params, coords=coords, velocities=velocities, algebraic=algebraic,
+        friction_states=fstates, mad_coords=mad, states=states, rhs=rhs, equilibrium_symbols=eq_syms,
+        equilibrium=equilibrium, equilibrium_residual=residual, equilibrium_guess=guess, validity=validity,
+        M=M, D=D, K=K, A=A, coupling=coupling, n_finite=len(states), friction_law=law_obj,
+        contact=contact, definitions=definitions,
+        equations={"masses": masses, "forces": forces, "residuals": residuals, "coefficient": coefficient,
+                   "rates": rates},
+        equilibrium_notes=notes, equilibrium_chain=chain, parameter_defaults=defaults,
+    )
+
+
+def _contact_coords(contact, coords, velocities) -> set:
+    """Coordinates the contact quantities depend on at rest."""
+    rest = {v: 0 for v in velocities}
+    return {c for c in coords if any(expr.subs(rest).has(c) for expr in contact.values())}
+
+
+def _positive_contact(mech) -> list[str]:
+    """Contact quantities Q with a declared condition ``Q > 0``."""
+    return [c.tree[1] for c in mech.validity if c.tree[0] == "name" and c.tree[1] in mech.contact]
+
+
+def _jac(rows: sp.Matrix, cols, n_rows: int) -> sp.Matrix:
+    if n_rows == 0 or not cols:
+        return sp.zeros(n_rows, len(cols))
+    return rows.jacobian(cols)
+
+
+def _solve_algebraic(mech, algebraic, residuals) -> dict:
+    """Solve the algebraic residuals for the algebraic coordinates (must be unique)."""
+    if not algebraic:
+        return {}
+    try:
+        solutions = sp.solve(residuals, list(algebraic), dict=True)
+    except NotImplementedError:
+        solutions = []
+    if len(solutions) != 1 or set(solutions[0]) != set(algebraic):
+        names = ", ".join(str(a) for a in algebraic)
+        raise ModelFileError(f"key 'algebraic': the residuals cannot be solved uniquely for {names}",
+                             source=str(mech.path))
+    return solutions[0]
+
+
+def _mad_matrices(masses, forces, residuals, rates, coords, velocities, algebraic, fstates):
+    """MAD form of eq. (1): rows (coords, algebraic, states), cols X = (coords, algebraic, states)."""
+    X = list(coords) + list(algebraic) + list(fstates)
+    n, nc, na = len(X), len(coords), len(algebraic)
+    M, D, K = sp.zeros(n, n), sp.zeros(n, n), sp.zeros(n, n)
+    for i, (mass, force) in enumerate(zip(masses, forces)):
+        M[i, i] = mass
+        for j, v in enumerate(velocities):
+            D[i, j] = -sp.diff(force, v)
+        for j, x in enumerate(X):
+            K[i, j] = -sp.diff(force, x)
+    for a, residual in enumerate(residuals):
+        i = nc + a
+        for j, v in enumerate(velocities):
+            D[i, j] = sp.diff(residual, v)
+        for j, x in enumerate(X):
+            K[i, j] = sp.diff(residual, x)
+    for s, rate in enumerate(rates):
+        i = nc + na + s
+        for j, v in enumerate(velocities):
+            D[i, j] = -sp.diff(rate, v)
+        D[i, i] = 1
+        for j, x in enumerate(X):
+            K[i, j] = -sp.diff(rate, x)
+    return M, D, K
+
+
+# --------------------------------------------------------------------------- equilibrium
+
+
+def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, coords, avoid):
+    """Closed-form steady state by eliminating linear unknowns, then one polynomial of degree <= 2.
+
+    Returns ``(solution, chain, notes, extra_validity)``: ``solution`` maps every unknown
+    to an expression in the parameters (None -> numeric fallback); ``chain`` is the same
+    solution as ordered steps ``(unknown, expr in params and earlier unknowns)``.
+    """
+    notes: list[str] = []
+    order: list[tuple] = []  # (unknown, expression in unknowns still remaining)
+    remaining = list(unknowns)
+    pending = [sp.numer(sp.together(e)) for e in equations]
+    pending = [e for e in pending if e != 0]
+    while True:
+        pick = _linear_pick(pending, remaining, avoid)
+        if pick is None:
+            break
+        index, unknown, value = pick
+        order.append((unknown, value))
+        remaining.remove(unknown)
+        pending = [sp.numer(sp.together(e.subs(unknown, value))) for k, e in enumerate(pending) if k != index]
+        pending = [e for e in pending if sp.simplify(e) != 0]
+    roots: list = [None]
+    if remaining or pending:
+        roots = []
+        if len(remaining) == 1 and len(pending) == 1:
+            u = remaining[0]
+            poly = _polynomial(pending[0], u)
+            if poly is not None and poly.degree() >= 1:
+                factors = [f for f, _ in sp.factor_list(poly.as_expr(), u)[1] if f.has(u)]
+                degrees = [sp.Poly(f, u).degree() for f in factors]
+                if factors and max(degrees) <= 2:
+                    roots = [(u, root) for f in factors for root in sp.solve(f, u)]
+                    notes.append(f"the steady state reduces to a polynomial of degree {max(degrees)} in "
+                                 f"{to_eq.get(u, u)}; the other unknowns follow from it")
+    if not roots:
+        notes.append("no closed form: the steady state is found by Newton iteration on the residual")
+        return None, None, notes, []
+
+    solutions, chains = [], []
+    for root in roots:
+        chain = ([root] if root else []) + list(reversed(order))
+        solution = {}
+        for unknown, value in chain:
+            solution[unknown] = value.subs(solution)
+        solutions.append(solution)
+        chains.append(chain)
+    index, why = _choose_branch(solutions, defaults, conditions, to_eq, equations, spec, coords)
+    if why:
+        notes.append(why)
+    chosen = solutions[index]
+    extra = [("no real steady state (discriminant < 0)", sp.factor(arg)) for arg in _sqrt_args(chosen)]
+    return chosen, chains[index], notes, extra
+
+
+def _linear_pick(pending, remaining, avoid):
+    """An equation linear in one unknown to eliminate next.
+
+    Preference: a coefficient free of other unknowns; an unknown not in ``avoid`` (the
+    coordinates the contact quantities depend on stay to the end, as in the paper's
+    eqs. (11)-(17)); the equation with the fewest unknowns.
+    """
+    best = None
+    for index, eq in enumerate(pending):
+        present = [u for u in remaining if eq.has(u)]
+        for unknown in present:
+            poly = _polynomial(eq, unknown)
+            if poly is None or poly.degree() != 1:
+                continue
+            a, b = poly.all_coeffs()
+            if a == 0:
+                continue
+            others = [u for u in remaining if u != unknown]
+            key = (int(bool(others) and a.has(*others)), int(unknown in avoid), len(present), index)
+            if best is None or key < best[0]:
+                best = (key, index, unknown, a, b)
+    if best is None:
+        return None
+    _, index, unknown, a, b = best
+    return index, unknown, sp.cancel(-b / a)
+
+
+def _polynomial(expr, unknown):
+    try:
+        poly = sp.Poly(sp.expand(expr), unknown)
+    except sp.PolynomialError:
+        return None
+    if any(c.has(unknown) for c in poly.all_coeffs()):
+        return None
+    # coefficients must not contain non-polynomial functions of the unknown
+    if not expr.is_polynomial(unknown):
+        return None
+    return poly
+
+
+def _sqrt_args(solution: dict) -> list:
+    args = []
+    for expr in solution.values():
+        for power in expr.atoms(sp.Pow):
+            if power.exp == sp.Rational(1, 2) or power.exp == -sp.Rational(1, 2):
+                if not any(sp.simplify(power.base - a) == 0 for a in args):
+                    args.append(power.base)
+    return args
+
+
+def _choose_branch(solutions, defaults, conditions, to_eq, equations, spec, coords):
+    """Index of the solution that is real, solves the equations and meets every validity
+    condition at the default parameters (ties: the one closest to the unloaded position)."""
+    if len(solutions) == 1:
+        return 0, ""
+    scored = []
+    for index, solution in enumerate(solutions):
+        values = {}
+        ok = True
+        for unknown, expr in solution.items():
+            value = complex(sp.N(expr.subs(defaults)))
+            if not (math.isfinite(value.real) and abs(value.imag) <= 1e-12 * max(1.0, abs(value.real))):
+                ok = False
+            values[unknown] = value.real
+        if not ok:
+            continue
+        at = {**defaults, **values}
+        scale = 1.0 + max(abs(v) for v in at.values())
+        if any(abs(complex(sp.N(eq.subs(at)))) > 1e-9 * scale for eq in equations):
+            continue
+        if any(float(cond.subs(defaults).subs({to_eq[u]: v for u, v in values.items()})) <= 0
+               for _, cond in conditions):
+            continue
+        scored.append((sum(values[c] ** 2 for c in coords), index))
+    if not scored:
+        raise ModelFileError(f"none of the {len(solutions)} steady-state branches satisfies the validity "
+                             "conditions at the default parameters", source=str(spec.path))
+    scored.sort()
+    reasons = "; ".join(reason for reason, _ in conditions)
+    why = (f"{len(solutions)} roots; the branch used is the one that is real and valid at the default "
+           f"parameters (excluded: {reasons})")
+    if len(scored) > 1:
+        why += "; several are valid there: the one closest to the unloaded position is used"
+    return scored[0][1], why
+
+
+def _linear_guess(residual: sp.Matrix, unknowns) -> dict:
+    """Start for Newton: solve the residual linearised at zero (zeros if singular)."""
+    zero = {u: 0 for u in unknowns}
+    J = residual.jacobian(unknowns).subs(zero)
+    r0 = residual.subs(zero)
+    try:
+        step = J.LUsolve(-r0)
+        if any(s.has(sp.nan, sp.zoo, sp.oo) for s in step):
+            raise ValueError
+        return {u: sp.simplify(s) for u, s in zip(unknowns, step)}
+    except (ValueError, ZeroDivisionError, sp.NonInvertibleMatrixError):
+        return zero
