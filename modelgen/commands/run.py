@@ -1,0 +1,97 @@
+"""``modelgen run``: the whole stability study under polymorphic friction uncertainty."""
+
+from __future__ import annotations
+
+import click
+
+from ..errors import UserError
+
+
+def parse_columns(text: str | None) -> dict[str, str] | None:
+    """``"mu=cof,temperature=T_disc"`` -> {"mu": "cof", "temperature": "T_disc"}."""
+    if not text:
+        return None
+    out = {}
+    for part in text.split(","):
+        key, sep, value = part.partition("=")
+        if not sep or not key.strip() or not value.strip():
+            raise UserError(f"--columns expects NAME=COLUMN[,NAME=COLUMN...], got {part!r}")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def parse_alphas(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise UserError(f"--alphas expects comma-separated numbers in [0, 1], got {text!r}") from None
+    if not values or any(not 0.0 <= a <= 1.0 for a in values):
+        raise UserError(f"--alphas expects comma-separated numbers in [0, 1], got {text!r}")
+    return values
+
+
+@click.command("run")
+@click.option("--data", "data", type=click.Path(dir_okay=False), default=None,
+              help="Measurement file (Parquet or CSV). Default: the built-in synthetic procedure.")
+@click.option("--columns", default=None, metavar="NAME=COLUMN,...",
+              help="Map standard names (time, application, mu, temperature, normal_force, velocity) "
+                   "to the file's columns.")
+@click.option("--models", default="hoffmann_coulomb,hoffmann_ostermeyer", show_default=True,
+              help="Comma-separated shipped model names or .toml paths.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), default="modelgen-study", show_default=True,
+              help="Output folder (summary.json, applications.csv, figures, report.html).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of bootstrap and Monte Carlo.")
+@click.option("--workers", type=int, default=None, help="Run per-application work in N local processes.")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Run per-application work on a dask.distributed scheduler, e.g. tcp://host:8786.")
+@click.option("--mc", type=int, default=0, show_default=True,
+              help="Monte Carlo samples per model from the fitted joint parameter distribution (0 = off).")
+@click.option("--alphas", default="0,0.25,0.5,0.75,1", show_default=True, help="Fuzzy alpha-levels.")
+@click.option("--bootstrap", "n_boot", type=int, default=2000, show_default=True, help="Bootstrap resamples.")
+@click.option("--backend", type=click.Choice(["auto", "c", "numpy", "reference"]), default="auto",
+              show_default=True, help="Evaluator of the eigenvalues.")
+@click.option("--quiet", is_flag=True, help="No progress output.")
+def command(data, columns, models, out_dir, seed, workers, scheduler, mc, alphas, n_boot, backend, quiet):
+    """Probability of stability of the brake model per friction model, as a fuzzy number.
+
+    Identifies each friction law per application, propagates the aleatory spread (empirical
+    CDFs, bootstrap) and the model-error band (fuzzy alpha-cuts), and writes the results
+    and a self-contained report.html into OUT.
+    """
+    from ..report.equations import model_equations
+    from ..report.write import write_outputs
+    from ..uq.executor import make_executor
+    from ..uq.progress import Stages
+    from ..uq.study import StudyOptions, run_study
+
+    names = tuple(m.strip() for m in models.split(",") if m.strip())
+    if not names:
+        raise UserError("--models needs at least one model name")
+    if mc < 0:
+        raise UserError(f"--mc must be >= 0, got {mc}")
+    if n_boot < 1:
+        raise UserError(f"--bootstrap must be >= 1, got {n_boot}")
+    options = StudyOptions(models=names, alphas=parse_alphas(alphas), seed=seed, n_boot=n_boot,
+                           mc=mc, backend=backend)
+    stages = Stages(quiet=quiet)
+    with make_executor(workers=workers, scheduler=scheduler) as executor:
+        result = run_study(data, parse_columns(columns), options, executor, stages)
+    with stages.stage("report"):
+        from ..uq.study import model_by_name
+
+        equations = {n: model_equations(model_by_name(n)) for n in names}
+        result.summary["provenance"]["timings"] = stages.timings
+        write_outputs(result, out_dir, equations)
+    stages.timings["total"] = stages.total()
+    from ..report.atomic import write_text
+    from ..report.write import summary_json
+
+    write_text(f"{out_dir}/summary.json", summary_json(result.summary))
+    if not quiet:
+        for name, r in result.summary["results"].items():
+            p = r["p_stable"]
+            ci = r["bootstrap"]["nominal"]
+            click.echo(f"{name}: P(stable) = {p['nominal']:.4f}  [{p['min']:.4f}, {p['max']:.4f}] (alpha = 0), "
+                       f"{100 * r['bootstrap']['level']:.0f} % CI {ci['lo']:.4f}..{ci['hi']:.4f}, "
+                       f"{r['n_applications']} applications, {r['n_failed']} excluded")
+        click.echo(f"report: {out_dir}/report.html  ({stages.timings['total']:.1f} s)")

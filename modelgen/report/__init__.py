@@ -1,0 +1,2 @@
+"""Outputs of a study: PNG figures (:mod:`.figures`), the HTML report (:mod:`.html`),
+atomic file writing (:mod:`.atomic`)."""

@@ -1,0 +1,47 @@
+"""The derived equations of a model as readable text blocks for the report.
+
+Taken from the symbolic model (the expressions the generated evaluators compute), printed
+with sympy's unicode pretty-printer so the report needs no math renderer.
+"""
+
+from __future__ import annotations
+
+
+def _pretty(expr) -> str:
+    import sympy
+
+    return sympy.pretty(expr, use_unicode=True, wrap_line=False)
+
+
+def model_equations(model) -> list[tuple[str, str]]:
+    """[(title, text)] for one model: friction law, first-order system, MAD matrices
+    M, D, K of eq. (1), equilibrium and validity conditions. Items the symbolic model does
+    not provide are left out."""
+    import sympy
+
+    sm = model.symbolic
+    law = sm.friction_law
+    items: list[tuple[str, str]] = []
+    if law.states:
+        rates = [f"d{s}/dt =\n{_pretty(r)}" for s, r in zip(law.states, list(law.rates))]
+        items.append((f"Friction law ({law.name}): rates of the friction states", "\n\n".join(rates)))
+    else:
+        items.append((f"Friction law ({law.name})", f"COF = {_pretty(law.coefficient)} (a constant parameter)"))
+    lhs = sympy.Matrix([sympy.Symbol(f"d{s}/dt") for s in sm.states])
+    items.append(("First-order system y' = f(y, p) (algebraic friction force eliminated)",
+                  _pretty(sympy.Eq(lhs, sm.rhs, evaluate=False))))
+    coords = ", ".join(str(c) for c in sm.mad_coords)
+    for name in ("M", "D", "K"):
+        mat = getattr(sm, name, None)
+        if mat is not None:
+            items.append((f"MAD form, matrix {name} (rows/columns {coords}), at the equilibrium", _pretty(mat)))
+    if sm.equilibrium:
+        eq = "\n\n".join(f"{k} = {_pretty(v)}" for k, v in sm.equilibrium.items())
+        items.append(("Equilibrium (steady sliding), closed form", eq))
+    if sm.validity:
+        items.append(("Validity conditions (each must be > 0)",
+                      "\n".join(f"{reason}:  {sympy.sstr(expr)} > 0" for reason, expr in sm.validity)))
+    items.append(("Stability criterion",
+                  f"{sm.n_finite} finite eigenvalues of det(λ² M + λ D + K) = 0 (eigenvalues of the "
+                  "state matrix A); stable ⇔ max Re(λ) < 0"))
+    return items

@@ -1,0 +1,209 @@
+"""Figures of the study as PNG bytes (matplotlib, non-interactive Agg canvas).
+
+Every function takes plain arrays and returns the PNG file content; the caller writes it
+(atomically) and embeds it in the report. Max Re values are in 1/s. Figure numbers refer
+to the paper (Ostermeyer et al., Vibration 2019).
+"""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from ..uq.cdf import ecdf, finite
+
+_COLORS = {"nominal": "#1f3b73", "min": "#4f9bd9", "max": "#d9534f"}
+_MODEL_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd")
+_DPI = 110
+
+
+def _figure(width: float = 6.4, height: float = 4.2) -> Figure:
+    fig = Figure(figsize=(width, height), dpi=_DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _png(fig: Figure) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", metadata={"Software": None})
+    return buf.getvalue()
+
+
+def _bins(values, n_max: int = 40) -> int | np.ndarray:
+    x = finite(values)
+    return int(np.clip(np.sqrt(max(x.size, 1)) * 1.5, 5, n_max))
+
+
+def _step_cdf(ax, values, **kw):
+    x, F = ecdf(values)
+    if x.size:
+        ax.step(np.concatenate([[x[0]], x]), np.concatenate([[0.0], F]), where="post", **kw)
+
+
+def mean_cof_histogram(mu_mean) -> bytes:
+    """Fig. 8a: histogram of the per-application mean COF (dimensionless)."""
+    fig = _figure()
+    ax = fig.add_subplot()
+    x = finite(mu_mean)
+    ax.hist(x, bins=_bins(x), color=_COLORS["nominal"], alpha=0.8, edgecolor="white")
+    ax.set_xlabel("mean coefficient of friction per application")
+    ax.set_ylabel("applications")
+    ax.set_title(f"Mean COF of {x.size} applications")
+    return _png(fig)
+
+
+def stability_cdfs(title: str, nominal, lower, upper, p_stable: dict) -> bytes:
+    """Figs. 8b/10/14: empirical CDFs of max Re -- nominal and the two bounding curves.
+
+    ``lower``/``upper`` are per-application smallest/largest max Re of the band;
+    ``p_stable`` holds "nominal", "min", "max" (the CDFs at max Re = 0).
+    """
+    fig = _figure()
+    ax = fig.add_subplot()
+    _step_cdf(ax, lower, color=_COLORS["min"], lw=1.4, label="smallest max Re of the band")
+    _step_cdf(ax, nominal, color=_COLORS["nominal"], lw=2.0, label="nominal")
+    _step_cdf(ax, upper, color=_COLORS["max"], lw=1.4, label="largest max Re of the band")
+    ax.axvline(0.0, color="k", lw=0.8, ls="--")
+    for key, marker in (("nominal", "o"), ("min", "v"), ("max", "^")):
+        ax.plot([0.0], [p_stable[key]], marker=marker, color="k", ms=6, ls="none")
+    ax.text(0.02, 0.97, "P(stable) = {:.3f}  [{:.3f}, {:.3f}]".format(
+        p_stable["nominal"], p_stable["min"], p_stable["max"]), transform=ax.transAxes, va="top")
+    ax.set_xlabel("max Re(\u03bb)  [1/s]")
+    ax.set_ylabel("cumulative probability")
+    ax.set_ylim(0.0, 1.02)
+    ax.set_title(title)
+    ax.legend(loc="lower right", fontsize=8)
+    return _png(fig)
+
+
+def parameter_histograms(title: str, params: dict[str, np.ndarray], units: dict[str, str] | None = None) -> bytes:
+    """Fig. 12: one histogram per fitted friction-law parameter (arrays (n,) each)."""
+    names = list(params)
+    cols = min(3, max(len(names), 1))
+    rows = int(np.ceil(len(names) / cols)) or 1
+    fig = _figure(3.0 * cols, 2.5 * rows)
+    axes = fig.subplots(rows, cols, squeeze=False).ravel()
+    for ax, name in zip(axes, names):
+        x = finite(params[name])
+        ax.hist(x, bins=_bins(x), color=_COLORS["nominal"], alpha=0.8, edgecolor="white")
+        unit = (units or {}).get(name, "")
+        ax.set_xlabel(f"{name} [{unit}]" if unit else name)
+    for ax in axes[len(names):]:
+        ax.set_visible(False)
+    axes[0].set_ylabel("applications")
+    fig.suptitle(title)
+    return _png(fig)
+
+
+def bias_terms(title: str, time, biases: dict[str, np.ndarray], units: dict[str, str] | None = None) -> bytes:
+    """Figs. 9/13: bias (measured - model) over time (left) and its histogram (right).
+
+    ``time`` (T,) in s; ``biases`` maps a signal name ("mu", "T_p") to a (T,) array.
+    """
+    names = list(biases)
+    fig = _figure(8.0, 2.6 * len(names))
+    axes = fig.subplots(len(names), 2, squeeze=False, width_ratios=[3, 1])
+    t = np.asarray(time, dtype=np.float64)
+    for (ax_t, ax_h), name in zip(axes, names):
+        b = np.asarray(biases[name], dtype=np.float64)
+        unit = (units or {}).get(name, "")
+        label = f"bias of {name}" + (f" [{unit}]" if unit else "")
+        ax_t.plot(t, b, lw=0.7, color=_COLORS["nominal"])
+        ax_t.axhline(0.0, color="k", lw=0.6)
+        ax_t.set_ylabel(label)
+        ax_h.hist(finite(b), bins=30, orientation="horizontal", color=_COLORS["nominal"], alpha=0.8)
+        ax_h.set_xlabel("samples")
+    axes[-1][0].set_xlabel("time [s]")
+    fig.suptitle(title)
+    return _png(fig)
+
+
+def bias_comparison(title: str, time, biases: dict[str, np.ndarray]) -> bytes:
+    """Fig. 16: COF bias of one application under each friction model (label -> (T,))."""
+    fig = _figure(8.0, 3.2)
+    ax_t, ax_h = fig.subplots(1, 2, width_ratios=[3, 1])
+    for color, (label, b) in zip(_MODEL_COLORS, biases.items()):
+        b = np.asarray(b, dtype=np.float64)
+        width = np.nanmax(b) - np.nanmin(b) if np.isfinite(b).any() else float("nan")
+        ax_t.plot(time, b, lw=0.7, color=color, label=f"{label} (band width {width:.3f})")
+        ax_h.hist(finite(b), bins=30, orientation="horizontal", color=color, alpha=0.5)
+    ax_t.axhline(0.0, color="k", lw=0.6)
+    ax_t.set_xlabel("time [s]")
+    ax_t.set_ylabel("bias of the COF")
+    ax_t.legend(fontsize=8)
+    ax_h.set_xlabel("samples")
+    fig.suptitle(title)
+    return _png(fig)
+
+
+def nominal_comparison(nominal: dict[str, np.ndarray]) -> bytes:
+    """Fig. 15: histograms (a) and CDFs (b) of the nominal max Re per model (label -> (n,))."""
+    fig = _figure(9.0, 3.6)
+    ax_h, ax_c = fig.subplots(1, 2)
+    allx = np.concatenate([finite(v) for v in nominal.values()] or [np.zeros(1)])
+    bins = np.linspace(allx.min(), allx.max(), 40) if allx.size and allx.max() > allx.min() else 20
+    for color, (label, v) in zip(_MODEL_COLORS, nominal.items()):
+        ax_h.hist(finite(v), bins=bins, color=color, alpha=0.5, label=label)
+        _step_cdf(ax_c, v, color=color, lw=1.6, label=label)
+    for ax in (ax_h, ax_c):
+        ax.axvline(0.0, color="k", lw=0.8, ls="--")
+        ax.set_xlabel("nominal max Re(\u03bb)  [1/s]")
+        ax.legend(fontsize=8)
+    ax_h.set_ylabel("applications")
+    ax_c.set_ylabel("cumulative probability")
+    ax_h.set_title("(a) histogram")
+    ax_c.set_title("(b) empirical CDF")
+    return _png(fig)
+
+
+def band_comparison(curves: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]) -> bytes:
+    """Fig. 17: the three CDFs of each model in one plot (label -> (nominal, lower, upper))."""
+    fig = _figure(7.0, 4.4)
+    ax = fig.add_subplot()
+    for color, (label, (nominal, lower, upper)) in zip(_MODEL_COLORS, curves.items()):
+        _step_cdf(ax, nominal, color=color, lw=2.0, label=f"{label} nominal")
+        _step_cdf(ax, lower, color=color, lw=1.0, ls="--", label=f"{label} band")
+        _step_cdf(ax, upper, color=color, lw=1.0, ls="--")
+    ax.axvline(0.0, color="k", lw=0.8)
+    ax.set_xlabel("max Re(\u03bb)  [1/s]")
+    ax.set_ylabel("cumulative probability")
+    ax.set_ylim(0.0, 1.02)
+    ax.set_title("Polymorphic uncertainty: friction models compared")
+    ax.legend(fontsize=8, loc="lower right")
+    return _png(fig)
+
+
+def fuzzy_membership(fuzzy: dict[str, dict]) -> bytes:
+    """Membership function of the fuzzy P(stable) per model, with its bootstrap interval.
+
+    ``fuzzy`` maps a label to {"alpha" (m,), "lower" (m,), "upper" (m,),
+    "ci": (lo, hi) or None}; the cut at alpha is [lower, upper].
+    """
+    fig = _figure(7.0, 4.0)
+    ax = fig.add_subplot()
+    for k, (color, (label, f)) in enumerate(zip(_MODEL_COLORS, fuzzy.items())):
+        a = np.asarray(f["alpha"], dtype=np.float64)
+        lo = np.asarray(f["lower"], dtype=np.float64)
+        hi = np.asarray(f["upper"], dtype=np.float64)
+        order = np.argsort(a)
+        xs = np.concatenate([lo[order], hi[order][::-1]])
+        ys = np.concatenate([a[order], a[order][::-1]])
+        ax.plot(xs, ys, color=color, lw=1.8, marker="o", ms=3, label=f"{label} fuzzy P(stable)")
+        ax.fill(xs, ys, color=color, alpha=0.15)
+        ci = f.get("ci")
+        if ci is not None:
+            y = -0.06 - 0.05 * k
+            ax.plot(ci, [y, y], color=color, lw=4, alpha=0.6, solid_capstyle="butt",
+                    label=f"{label} 95 % bootstrap CI of nominal")
+    ax.set_xlabel("P(stable)")
+    ax.set_ylabel("membership \u03b1")
+    ax.set_ylim(-0.06 - 0.05 * len(fuzzy), 1.05)
+    lo_x, hi_x = ax.get_xlim()
+    pad = 0.05 * max(hi_x - lo_x, 0.02)
+    ax.set_xlim(max(0.0, lo_x - pad), min(1.0, hi_x + pad))
+    ax.set_title("P(stable) as a fuzzy number")
+    ax.legend(fontsize=8, loc="upper left")
+    return _png(fig)

@@ -1,0 +1,81 @@
+"""The self-contained HTML report: figures embedded as base64 PNG, no external files.
+
+:func:`render` fills ``templates/report/report.html.j2`` (jinja2, autoescaped) from the
+study summary (the dict written to summary.json), the figures and the model equations.
+"""
+
+from __future__ import annotations
+
+import base64
+from dataclasses import dataclass
+
+import jinja2
+
+from ..paths import templates_dir
+
+
+@dataclass(frozen=True)
+class FigureItem:
+    """One figure of the report: file name (``name.png``), title, caption, PNG bytes."""
+
+    name: str
+    title: str
+    caption: str
+    png: bytes
+
+    @property
+    def data_uri(self) -> str:
+        return "data:image/png;base64," + base64.b64encode(self.png).decode("ascii")
+
+
+def _pct(value, digits: int = 1) -> str:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return "–"
+    return "–" if v != v else f"{100.0 * v:.{digits}f} %"
+
+
+def _pp(value, digits: int = 1) -> str:
+    """A difference of probabilities in percentage points."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return "–"
+    return "–" if v != v else f"{100.0 * v:.{digits}f} percentage points"
+
+
+def _num(value, digits: int = 4) -> str:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return str(value)
+    return "–" if v != v else f"{v:.{digits}g}"
+
+
+def environment() -> jinja2.Environment:
+    """The jinja2 environment of the report templates, with ``pct`` and ``num`` filters."""
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(templates_dir() / "report")),
+        autoescape=jinja2.select_autoescape(["html", "j2"]),
+        undefined=jinja2.StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+    )
+    env.filters["pct"] = _pct
+    env.filters["num"] = _num
+    env.filters["pp"] = _pp
+    return env
+
+
+def render(summary: dict, figures: list[FigureItem], equations: dict[str, list[tuple[str, str]]],
+           labels: dict[str, str], failures: list[dict] | None = None) -> str:
+    """The report as one HTML string.
+
+    ``summary``: the summary.json dict; ``figures``: in display order; ``equations``:
+    model name -> [(title, preformatted text)]; ``labels``: model name -> display label;
+    ``failures``: rows {"model", "application", "reason"} of excluded applications.
+    """
+    template = environment().get_template("report.html.j2")
+    return template.render(summary=summary, figures=figures, equations=equations,
+                           labels=labels, failures=failures or [])

@@ -1,0 +1,186 @@
+"""Write a study's outputs into a folder: summary.json, applications.csv, PNG figures,
+report.html. Every file is written atomically (temporary file + ``os.replace``)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from . import figures as F
+from .atomic import write_bytes, write_text
+from .html import FigureItem, render
+
+_BASE_COLUMNS = ["model", "application", "status", "reason", "mu_mean", "mu_min", "mu_max",
+                 "band_mu_lo", "band_mu_hi", "band_T_lo", "band_T_hi"]
+_TAIL_COLUMNS = ["max_re_nominal", "max_re_min", "max_re_max", "stable_nominal"]
+
+
+def _clean(obj):
+    """JSON-safe copy: NaN/inf -> None, numpy scalars -> Python numbers, tuples -> lists."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _clean(obj.tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    return obj
+
+
+def summary_json(summary: dict) -> str:
+    """The summary as indented, key-ordered-as-built JSON text (NaN written as null)."""
+    return json.dumps(_clean(summary), indent=2, allow_nan=False) + "\n"
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, (bool, np.bool_)):
+        return "true" if v else "false"
+    if isinstance(v, (float, np.floating)):
+        return repr(float(v)) if math.isfinite(v) else ""
+    return str(v)
+
+
+def application_rows(result) -> tuple[list[str], list[dict]]:
+    """Columns and rows of applications.csv: one row per model and application.
+
+    Law parameters are in tribometer units (as identified) with the model-unit value in
+    ``<name>_model`` for laws that are rescaled; max Re in 1/s.
+    """
+    param_cols: list[str] = []
+    for ms in result.models.values():
+        for k in ms.parameter_names:
+            if k not in param_cols:
+                param_cols.append(k)
+            if ms.grid.dim == 2 and f"{k}_model" not in param_cols:
+                param_cols.append(f"{k}_model")
+    rows = []
+    for ms in result.models.values():
+        for i, rec in enumerate(ms.records):
+            row = {"model": ms.name, "application": rec.application, "status": rec.status,
+                   "reason": rec.reason}
+            row.update({k: rec.coulomb.get(k) for k in ("mu_mean", "mu_min", "mu_max")})
+            if "mu" in rec.bands:
+                row["band_mu_lo"], row["band_mu_hi"] = rec.bands["mu"]
+            if "T_p" in rec.bands:
+                row["band_T_lo"], row["band_T_hi"] = rec.bands["T_p"]
+            for k in ms.parameter_names:
+                row[k] = rec.params.get(k)
+                if ms.grid.dim == 2:
+                    row[f"{k}_model"] = ms.params_model[k][i]
+            nominal = ms.nominal[i]
+            row["max_re_nominal"], row["max_re_min"], row["max_re_max"] = nominal, ms.lower[i], ms.upper[i]
+            row["stable_nominal"] = bool(nominal < 0) if np.isfinite(nominal) else None
+            rows.append(row)
+    return _BASE_COLUMNS + param_cols + _TAIL_COLUMNS, rows
+
+
+def applications_csv(result) -> str:
+    columns, rows = application_rows(result)
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow([_fmt(row.get(c)) for c in columns])
+    return buf.getvalue()
+
+
+def build_figures(result) -> list[FigureItem]:
+    """All figures of the study in report order (paper figure numbers in the titles)."""
+    items: list[FigureItem] = []
+    models = result.models
+    n_used = int(np.isfinite(result.mean_cof).sum())
+    items.append(FigureItem(
+        "mean_cof_histogram.png", "Mean coefficient of friction per application (paper Fig. 8a)",
+        f"Histogram of the mean measured COF of each of the {n_used} applications: the Coulomb law's "
+        "parameter and the aleatory input of its study.", F.mean_cof_histogram(result.mean_cof)))
+    for name, ms in models.items():
+        p = ms.summary["p_stable"]
+        items.append(FigureItem(
+            f"cdf_{name}.png", f"{ms.label}: empirical CDFs of max Re(λ) (paper Figs. 8b, 10, 14)",
+            "Nominal curve: the fitted law of each application. Bounding curves: per application the "
+            "smallest and largest max Re over the corners of its model-error band. The curves at max Re = 0 "
+            f"give P(stable) = {p['nominal']:.3f} with the α = 0 interval [{p['min']:.3f}, {p['max']:.3f}].",
+            F.stability_cdfs(f"{ms.label} friction model", ms.nominal, ms.lower, ms.upper, p)))
+    for name, ms in models.items():
+        if ms.grid.dim == 2:
+            items.append(FigureItem(
+                f"parameters_{name}.png", f"{ms.label}: identified parameters (paper Fig. 12)",
+                "Histograms of the friction-law parameters identified per application, in model units "
+                "(the aleatory input of the study).",
+                F.parameter_histograms(f"{ms.label} law parameters", ms.params_model, ms.units)))
+    ex = result.example
+    for name, ms in models.items():
+        b = ex.get("biases", {}).get(name)
+        if b:
+            items.append(FigureItem(
+                f"bias_{name}.png", f"{ms.label}: bias terms of application #{ex['application']} "
+                                    f"(paper Figs. 9, 13)",
+                "Measured minus modelled signal over the application (left) and its histogram (right). "
+                "The range of the bias is the application's model-error band.",
+                F.bias_terms(f"{ms.label}, application #{ex['application']}", ex["time"], b,
+                             {"T_p": "°C"})))
+    if len(models) > 1:
+        items.append(FigureItem(
+            "comparison_nominal.png", "Nominal max Re(λ) of the friction models (paper Fig. 15)",
+            "Histograms and CDFs of the nominal max Re: the aleatory part of the uncertainty per model.",
+            F.nominal_comparison({ms.label: ms.nominal for ms in models.values()})))
+        mu_bias = {models[n].label: b["mu"] for n, b in ex.get("biases", {}).items() if "mu" in b}
+        if len(mu_bias) > 1:
+            items.append(FigureItem(
+                "comparison_bias.png", f"COF bias of application #{ex['application']} (paper Fig. 16)",
+                "The constant Coulomb COF cannot follow the time dependence of the measured COF; a law "
+                "with friction dynamics leaves a smaller, even bias and so a narrower band.",
+                F.bias_comparison(f"application #{ex['application']}", ex["time"], mu_bias)))
+        items.append(FigureItem(
+            "comparison_bands.png", "Polymorphic uncertainty of the friction models (paper Fig. 17)",
+            "Nominal and bounding CDFs of each model in one plot: the gap between a model's dashed curves "
+            "at max Re = 0 is its model-error interval of P(stable).",
+            F.band_comparison({ms.label: (ms.nominal, ms.lower, ms.upper) for ms in models.values()})))
+    fz = {}
+    for ms in models.values():
+        s = ms.summary
+        ci = s["bootstrap"]["nominal"]
+        fz[ms.label] = {"alpha": s["fuzzy"]["alpha"], "lower": s["fuzzy"]["lower"],
+                        "upper": s["fuzzy"]["upper"], "ci": (ci["lo"], ci["hi"])}
+    items.append(FigureItem(
+        "fuzzy_p_stable.png", "P(stable) as a fuzzy number",
+        "Membership function of P(stable) from the α-cuts of the model-error bands (transformation-method "
+        "grid over each band); bars: bootstrap confidence interval of the nominal value from the finite "
+        "number of applications.", F.fuzzy_membership(fz)))
+    return items
+
+
+def failures(result) -> list[dict]:
+    """Excluded (model, application, reason) rows for the report."""
+    return [{"model": ms.name, "application": r.application, "reason": r.reason}
+            for ms in result.models.values() for r, v in zip(ms.records, np.isfinite(ms.nominal)) if not v]
+
+
+def write_outputs(result, out_dir: str | Path, equations: dict | None = None) -> dict[str, Path]:
+    """Write every output file of ``result`` into ``out_dir``; returns name -> path."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths: dict[str, Path] = {}
+    figs = build_figures(result)
+    for fig in figs:
+        paths[fig.name] = write_bytes(out / fig.name, fig.png)
+    result.summary["outputs"] = ["summary.json", "applications.csv", "report.html"] + [f.name for f in figs]
+    paths["applications.csv"] = write_text(out / "applications.csv", applications_csv(result))
+    labels = {n: ms.label for n, ms in result.models.items()}
+    html = render(_clean(result.summary), figs, equations or {}, labels, failures(result))
+    paths["report.html"] = write_text(out / "report.html", html)
+    paths["summary.json"] = write_text(out / "summary.json", summary_json(result.summary))
+    return paths

@@ -1,0 +1,540 @@
+"""The polymorphic-uncertainty stability study (paper sections 3.1-3.3) as one function.
+
+Per friction model and application:
+
+* aleatory part: the identified law parameters -> max Re(lambda) (nominal);
+* epistemic part: the application's model-error band as a triangular fuzzy number with
+  its peak at the fitted law, searched on a transformation-method grid (:mod:`.fuzzy`).
+  Coulomb: the band is [min, max] of the measured COF around its mean (1-D).
+  Laws with states (Ostermeyer): the band of the (mu, T_p) bias; every grid point is a
+  refit of the law to the data shifted by (d_mu, d_T) (2-D; the paper's check is the four
+  corners of the alpha = 0 cut).
+
+Empirical CDFs over the applications give P(stable) = F(max Re = 0): the nominal value at
+alpha = 1, and at alpha = 0 the interval from the bounding curves (the per-application
+largest max Re gives the lower P, the smallest the upper P). A seeded bootstrap over the
+applications gives the sampling interval of P(stable); ``mc > 0`` adds a Monte Carlo
+estimate from a joint normal fitted to the (log-)parameters.
+
+Application-level work (identification, refits) and Monte Carlo chunks go through an
+:class:`~.executor.Executor` in fixed chunks, so results do not depend on where they ran.
+"""
+
+from __future__ import annotations
+
+import math
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import bootstrap, cdf, fuzzy
+from .executor import Executor, chunks
+from .progress import Stages
+
+DEFAULT_MODELS = ("hoffmann_coulomb", "hoffmann_ostermeyer")
+MC_CHUNK = 20000
+
+
+@dataclass(frozen=True)
+class StudyOptions:
+    """Settings of one study. ``alphas``: fuzzy levels (0 and 1 always added);
+    ``n_boot``: bootstrap resamples; ``mc``: Monte Carlo samples per model (0 = off);
+    ``chunk_size``: applications per executor task; ``backend``: evaluator backend;
+    ``example_application``: application shown in the bias figures (None = first usable)."""
+
+    models: tuple[str, ...] = DEFAULT_MODELS
+    alphas: tuple[float, ...] = fuzzy.DEFAULT_ALPHAS
+    seed: int = 0
+    n_boot: int = 2000
+    ci_level: float = 0.95
+    mc: int = 0
+    chunk_size: int = 16
+    backend: str = "auto"
+    example_application: int | None = None
+    fit_options: dict | None = None
+
+
+@dataclass
+class AppRecord:
+    """Worker output for one (model, application); picklable, no model objects inside.
+
+    ``params``: law parameters in tribometer units; ``grid_params`` (P, n_law): refits at
+    the grid points of the band (the peak row holds the nominal fit) or None for laws
+    without states; ``coulomb``: mean/min/max of the measured COF; ``bands``: bias band
+    (lo, hi) per signal relative to the fitted law (lo <= 0 <= hi).
+    """
+
+    model: str
+    application: int
+    status: str
+    reason: str
+    params: dict = field(default_factory=dict)
+    grid_params: np.ndarray | None = None
+    coulomb: dict = field(default_factory=dict)
+    bands: dict = field(default_factory=dict)
+
+
+@dataclass
+class ModelStudy:
+    """Per-model arrays over all applications (n,), in application order.
+
+    ``values``: max Re (n, P) on the grid; ``nominal``, ``lower``, ``upper``: max Re of
+    the fitted law and the smallest/largest over the alpha = 0 corners and the nominal;
+    ``params_model``: law parameters in model units, name -> (n,).
+    """
+
+    name: str
+    label: str
+    law: str
+    parameter_names: tuple[str, ...]
+    units: dict
+    records: list[AppRecord]
+    grid: fuzzy.Grid
+    values: np.ndarray
+    nominal: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    params_model: dict
+    summary: dict = field(default_factory=dict)
+
+
+@dataclass
+class StudyResult:
+    """Everything the outputs need: ``summary`` (the summary.json dict), per-model
+    studies, the per-application mean COF (n,), the bias example and the procedure."""
+
+    summary: dict
+    models: dict[str, ModelStudy]
+    mean_cof: np.ndarray
+    example: dict
+    application_ids: np.ndarray
+
+
+# ----------------------------------------------------------------------------- workers
+_MODEL_CACHE: dict = {}
+
+
+def model_by_name(name: str):
+    if name not in _MODEL_CACHE:
+        from ..model import load_model
+
+        _MODEL_CACHE[name] = load_model(name)
+    return _MODEL_CACHE[name]
+
+
+def _law(model):
+    return model.symbolic.friction_law
+
+
+def coulomb_stats(mu: np.ndarray) -> dict:
+    """Mean, min and max of the finite measured COF samples of one application."""
+    x = cdf.finite(mu)
+    if x.size == 0:
+        return {}
+    return {"mu_mean": float(x.mean()), "mu_min": float(x.min()), "mu_max": float(x.max())}
+
+
+def _fit_one(model_name: str, app, grid: fuzzy.Grid, fit_options) -> AppRecord:
+    rec = AppRecord(model_name, int(app.id), "ok", "")
+    stats = coulomb_stats(app.mu)
+    if not stats:
+        rec.status, rec.reason = "failed", "no finite COF samples"
+        return rec
+    rec.coulomb = stats
+    model = model_by_name(model_name)
+    law = _law(model)
+    if not law.states:
+        rec.params = {str(law.params[0]): stats["mu_mean"]}
+        rec.bands = {"mu": (stats["mu_min"] - stats["mu_mean"], stats["mu_max"] - stats["mu_mean"])}
+        return rec
+    from ..identify.fit import fit_application
+
+    fit = fit_application(app, law, fit_options)
+    if fit.status != "ok":
+        rec.status, rec.reason = "failed", fit.reason or "identification failed"
+        return rec
+    rec.params = {k: float(v) for k, v in fit.params.items()}
+    rec.bands = {"mu": tuple(map(float, fit.mu_band)), "T_p": tuple(map(float, fit.T_band))}
+    lo = np.array([min(rec.bands["mu"][0], 0.0), min(rec.bands["T_p"][0], 0.0)])
+    hi = np.array([max(rec.bands["mu"][1], 0.0), max(rec.bands["T_p"][1], 0.0)])
+    shifts = grid.shifts(lo, hi)
+    others = np.arange(len(grid)) != grid.peak
+    names = [str(p) for p in law.params]
+    out = np.empty((len(grid), len(names)))
+    out[grid.peak] = [rec.params[n] for n in names]
+    out[others] = np.asarray(fit.refit(shifts[others]), dtype=np.float64).reshape(-1, len(names))
+    rec.grid_params = out
+    return rec
+
+
+def fit_chunk(task: tuple) -> list[AppRecord]:
+    """Executor task: fit every model to every application of one chunk.
+
+    ``task = (model_names, applications, alphas, fit_options)``. An application failed
+    upstream, or one whose fit fails or raises, becomes a record with status "failed"
+    and the reason.
+    """
+    model_names, apps, alphas, fit_options = task
+    grids = {1: fuzzy.Grid(1, alphas), 2: fuzzy.Grid(2, alphas)}
+    out = []
+    for app in apps:
+        for name in model_names:
+            if getattr(app, "status", "ok") != "ok":
+                out.append(AppRecord(name, int(app.id), "failed", app.reason or "failed upstream"))
+                continue
+            dim = 2 if _law(model_by_name(name)).states else 1
+            try:
+                out.append(_fit_one(name, app, grids[dim], fit_options))
+            except Exception as exc:  # one bad application must not stop a 461-application study
+                last = traceback.extract_tb(exc.__traceback__)[-1]
+                out.append(AppRecord(name, int(app.id), "failed",
+                                     f"{type(exc).__name__}: {exc} ({Path(last.filename).name}:{last.lineno})"))
+    return out
+
+
+def mc_chunk(task: tuple) -> np.ndarray:
+    """Executor task: max Re (n,) of ``n`` parameter sets drawn from a fitted joint normal.
+
+    ``task = (model_name, backend, names, mean, cov, log_mask, n, seed_words)``; sets are
+    drawn in the transformed space (log where ``log_mask``) and mapped back (model units).
+    """
+    model_name, backend, names, mean, cov, log_mask, n, seed_words = task
+    rng = np.random.default_rng(np.random.SeedSequence(list(seed_words)))
+    z = rng.multivariate_normal(mean, cov, size=int(n), method="cholesky")
+    z[:, log_mask] = np.exp(z[:, log_mask])
+    ev = _evaluator(model_name, backend)
+    return np.asarray(ev.max_real({k: z[:, j] for j, k in enumerate(names)}), dtype=np.float64)
+
+
+_EV_CACHE: dict = {}
+
+
+def _evaluator(model_name: str, backend: str):
+    key = (model_name, backend)
+    if key not in _EV_CACHE:
+        _EV_CACHE[key] = model_by_name(model_name).evaluator(backend=backend)
+    return _EV_CACHE[key]
+
+
+# ----------------------------------------------------------------------------- analysis
+def label_of(model) -> str:
+    """Display label: the friction law's name, capitalised (e.g. "Coulomb")."""
+    name = getattr(_law(model), "name", model.name)
+    return str(name).replace("_", " ").title()
+
+
+def reference_power(model_name: str, backend: str) -> float:
+    """|F_n0 * v_belt| of the model's equilibrium at its default parameters (model units)."""
+    model = model_by_name(model_name)
+    ev = _evaluator(model_name, backend)
+    eq = ev.equilibrium({})
+    p = model.parameters
+    f_n0 = -p["k2"] * float(np.asarray(eq["x2"]).ravel()[0])
+    return abs(f_n0 * p["v_belt"])
+
+
+def _model_units(model_name: str, params: dict, r_ref_model: float) -> dict:
+    """Law parameters name -> (N,) from tribometer to model units (modelgen.data.scaling)."""
+    if not _law(model_by_name(model_name)).states:
+        return dict(params)
+    from ..data import scaling
+
+    return scaling.to_model_units(params, r_ref_model=r_ref_model)
+
+
+def _max_real(model_name: str, backend: str, params: dict) -> np.ndarray:
+    """max Re (N,) for law parameters name -> (N,) at default mechanics; NaN where invalid."""
+    n = len(next(iter(params.values())))
+    if n == 0:
+        return np.empty(0)
+    ev = _evaluator(model_name, backend)
+    return np.asarray(ev.max_real(params), dtype=np.float64).reshape(n)
+
+
+def _validity_reasons(model_name: str, backend: str, params: dict) -> np.ndarray:
+    ev = _evaluator(model_name, backend)
+    _, reason = ev.validity(params)
+    return np.asarray(reason, dtype=object)
+
+
+def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, r_ref: float | None) -> ModelStudy:
+    model = model_by_name(name)
+    law = _law(model)
+    names = tuple(str(p) for p in law.params)
+    dim = 2 if law.states else 1
+    grid = fuzzy.Grid(dim, opts.alphas)
+    n, P = len(records), len(grid)
+    ok = np.array([r.status == "ok" for r in records], dtype=bool)
+    idx = np.flatnonzero(ok)
+    raw = np.full((n, P, len(names)), np.nan)
+    for i in idx:
+        r = records[i]
+        if dim == 1:
+            lo, hi = r.bands["mu"]
+            raw[i, :, 0] = r.params[names[0]] + grid.shifts([lo], [hi])[:, 0]
+        else:
+            raw[i] = r.grid_params
+    flat = {k: raw[idx].reshape(-1, len(names))[:, j] for j, k in enumerate(names)}
+    model_flat = _model_units(name, flat, r_ref) if dim == 2 else flat
+    values = np.full((n, P), np.nan)
+    if idx.size:
+        values[idx] = _max_real(name, opts.backend, model_flat).reshape(idx.size, P)
+    nominal = values[:, grid.peak].copy()
+    invalid = ok & ~np.isfinite(nominal)
+    if invalid.any():
+        peak_params = {k: raw[invalid][:, grid.peak, j] for j, k in enumerate(names)}
+        peak_model = _model_units(name, peak_params, r_ref) if dim == 2 else peak_params
+        reasons = _validity_reasons(name, opts.backend, peak_model)
+        for i, why in zip(np.flatnonzero(invalid), reasons):
+            records[i].status = "failed"
+            records[i].reason = f"equilibrium invalid: {why or 'max Re not finite'}"
+        values[invalid] = np.nan
+    corner_lo, corner_hi = grid.corner_envelope(values)
+    with np.errstate(invalid="ignore"):
+        lower = np.fmin(corner_lo[0], nominal)
+        upper = np.fmax(corner_hi[0], nominal)
+    lower[~np.isfinite(nominal)] = np.nan
+    upper[~np.isfinite(nominal)] = np.nan
+    params_model = {k: np.full(n, np.nan) for k in names}
+    peak_model_all = {k: model_flat[k].reshape(idx.size, P)[:, grid.peak] for k in names} if idx.size else {}
+    for k in names:
+        if idx.size:
+            params_model[k][idx] = peak_model_all[k]
+        params_model[k][~np.isfinite(nominal)] = np.nan
+    units = {k: model.parameter_info[k].unit for k in names if k in model.parameter_info}
+    return ModelStudy(name, label_of(model), law.name, names, units, records, grid, values,
+                      nominal, lower, upper, params_model)
+
+
+def _summarise(ms: ModelStudy, opts: StudyOptions) -> dict:
+    valid = np.isfinite(ms.nominal)
+    g = ms.grid
+    lo, hi = g.envelope(ms.values[valid])
+    p_lo, p_hi = fuzzy.p_stable_cuts(lo, hi)
+    interior = fuzzy.interior_more_extreme(g, ms.values[valid])
+    boot = bootstrap.bootstrap_p_stable(
+        {"nominal": ms.nominal, "min": ms.upper, "max": ms.lower},
+        n_boot=opts.n_boot, seed=opts.seed, level=opts.ci_level)
+    meta = boot.pop("_meta")
+    mu_w = [r.bands["mu"][1] - r.bands["mu"][0] for r, v in zip(ms.records, valid) if v and "mu" in r.bands]
+    t_w = [r.bands["T_p"][1] - r.bands["T_p"][0] for r, v in zip(ms.records, valid) if v and "T_p" in r.bands]
+    band = {"mu_width_mean": float(np.mean(mu_w)) if mu_w else float("nan"),
+            "mu_width_median": float(np.median(mu_w)) if mu_w else float("nan")}
+    if t_w:
+        band["T_width_mean"] = float(np.mean(t_w))
+    n_fail = int(np.sum(~valid))
+    reasons: dict[str, int] = {}
+    for r, v in zip(ms.records, valid):
+        if not v:
+            reasons[r.reason] = reasons.get(r.reason, 0) + 1
+    return {
+        "label": ms.label,
+        "friction_law": ms.law,
+        "p_stable": {"nominal": cdf.p_stable(ms.nominal), "min": cdf.p_stable(ms.upper),
+                     "max": cdf.p_stable(ms.lower),
+                     "method": "alpha = 1: fitted law; alpha = 0: corners of the band (and the fitted law)"},
+        "n_applications": int(valid.sum()),
+        "n_failed": n_fail,
+        "failure_reasons": reasons,
+        "alpha_levels": [float(a) for a in g.alphas],
+        "fuzzy": {"alpha": [float(a) for a in g.alphas], "lower": [float(x) for x in p_lo],
+                  "upper": [float(x) for x in p_hi],
+                  "interior_more_extreme": [int(c) for c in interior],
+                  "corners_are_extremes": bool(np.all(interior == 0)),
+                  "points_per_application": len(g), "band_dimensions": g.dim},
+        "bootstrap": {"level": meta["level"], "n_boot": meta["n_boot"], **boot},
+        "max_real": {"nominal": cdf.moments(ms.nominal), "min": cdf.moments(ms.lower),
+                     "max": cdf.moments(ms.upper)},
+        "band": band,
+        "monte_carlo": None,
+    }
+
+
+def _monte_carlo(ms: ModelStudy, opts: StudyOptions, executor: Executor, model_index: int, stages: Stages) -> dict:
+    valid = np.isfinite(ms.nominal)
+    X = np.column_stack([ms.params_model[k][valid] for k in ms.parameter_names])
+    log_mask = np.all(X > 0.0, axis=0)
+    Z = X.copy()
+    Z[:, log_mask] = np.log(Z[:, log_mask])
+    mean = Z.mean(axis=0)
+    cov = np.atleast_2d(np.cov(Z, rowvar=False)) if Z.shape[0] > 1 else np.zeros((Z.shape[1],) * 2)
+    sizes = [MC_CHUNK] * (opts.mc // MC_CHUNK) + ([opts.mc % MC_CHUNK] if opts.mc % MC_CHUNK else [])
+    tasks = [(ms.name, opts.backend, ms.parameter_names, mean, cov, log_mask, size,
+              (int(opts.seed), 0x3C, model_index, k)) for k, size in enumerate(sizes)]
+    with stages.stage(f"monte carlo {ms.label}", total=len(tasks)) as advance:
+        parts = executor.map(mc_chunk, tasks, progress=advance)
+    v = np.concatenate(parts) if parts else np.empty(0)
+    x = cdf.finite(v)
+    p = cdf.p_stable(x)
+    return {"n": int(opts.mc), "n_valid": int(x.size), "p_stable": p,
+            "std_error": math.sqrt(p * (1 - p) / x.size) if x.size else float("nan"),
+            "max_real": cdf.moments(x),
+            "distribution": "joint normal of the parameters in model units (log where all positive)",
+            "log_parameters": [k for k, m in zip(ms.parameter_names, log_mask) if m]}
+
+
+# ----------------------------------------------------------------------------- driver
+def _versions() -> dict:
+    import platform
+
+    out = {"python": platform.python_version()}
+    for mod in ("modelgen", "numpy", "scipy", "sympy", "matplotlib", "dask", "distributed"):
+        try:
+            out[mod] = __import__(mod).__version__
+        except Exception:  # a missing optional package is recorded, not fatal
+            out[mod] = "not installed"
+    return out
+
+
+def _comparison(summaries: dict) -> dict | None:
+    plain = [k for k, s in summaries.items() if s["fuzzy"]["band_dimensions"] == 1]
+    rich = [k for k, s in summaries.items() if s["fuzzy"]["band_dimensions"] == 2]
+    if not plain or not rich:
+        return None
+    a, b = summaries[plain[0]], summaries[rich[0]]
+    wa = a["p_stable"]["max"] - a["p_stable"]["min"]
+    wb = b["p_stable"]["max"] - b["p_stable"]["min"]
+    ci = b["bootstrap"]["nominal"]
+    ratio = wa / wb if wb > 0 else float("inf")
+    sentence = (
+        f"Replacing the {a['label']} law by the {b['label']} law narrows the model-error interval of "
+        f"P(stable) from {100 * wa:.1f} to {100 * wb:.2f} percentage points"
+        + (f" (a factor {ratio:.1f})" if math.isfinite(ratio) else "")
+        + f"; the nominal value moves from {100 * a['p_stable']['nominal']:.1f} % to "
+        f"{100 * b['p_stable']['nominal']:.1f} %. With {b['n_applications']} applications the sampling "
+        f"uncertainty alone is {100 * ci['lo']:.1f} … {100 * ci['hi']:.1f} % "
+        f"({100 * b['bootstrap']['level']:.0f} % bootstrap interval)"
+        + (", wider than the model-error interval: more applications, not a better law, would sharpen "
+           "this estimate further." if (ci["hi"] - ci["lo"]) > wb else ".")
+    )
+    return {"models": [plain[0], rich[0]], "band_width": {plain[0]: wa, rich[0]: wb},
+            "ratio": ratio, "sentence": sentence}
+
+
+def run_study(data: str | Path | None = None, columns: dict | None = None,
+              options: StudyOptions = StudyOptions(), executor: Executor | None = None,
+              stages: Stages | None = None) -> StudyResult:
+    """Run the whole study; ``data`` None uses the built-in synthetic procedure.
+
+    Returns a :class:`StudyResult`; nothing is written (see :mod:`modelgen.report.write`).
+    """
+    from .. import __version__  # noqa: F401  (import check; version read in _versions)
+
+    stages = stages or Stages(quiet=True)
+    executor = executor or Executor()
+    with stages.stage("models"):
+        models = {n: model_by_name(n) for n in options.models}
+        for n in options.models:
+            _evaluator(n, options.backend)
+        stateful = [n for n, m in models.items() if _law(m).states]
+        r_ref = reference_power(stateful[0], options.backend) if stateful else None
+    with stages.stage("data"):
+        from ..data import default_procedure, open_procedure
+
+        path = Path(data) if data is not None else default_procedure()
+        procedure = open_procedure(path, columns)
+        apps = list(procedure.applications())
+    tasks = [(tuple(options.models), part, tuple(options.alphas), options.fit_options)
+             for part in chunks(apps, options.chunk_size)]
+    with stages.stage("identification", total=len(tasks)) as advance:
+        parts = executor.map(fit_chunk, tasks, progress=advance)
+    by_model: dict[str, list[AppRecord]] = {n: [] for n in options.models}
+    for part in parts:
+        for rec in part:
+            by_model[rec.model].append(rec)
+    with stages.stage("stability"):
+        studies = {n: _analyse(n, by_model[n], options, r_ref) for n in options.models}
+    with stages.stage("statistics"):
+        summaries = {}
+        for n, ms in studies.items():
+            ms.summary = _summarise(ms, options)
+            summaries[n] = ms.summary
+    if options.mc > 0:
+        for k, (n, ms) in enumerate(studies.items()):
+            ms.summary["monte_carlo"] = _monte_carlo(ms, options, executor, k, stages)
+    ids = np.array([int(a.id) for a in apps], dtype=np.int64)
+    mean_cof = np.array([cdf.finite(a.mu).mean() if cdf.finite(a.mu).size else np.nan for a in apps])
+    with stages.stage("bias example"):
+        example = _example(apps, studies, options)
+    comparison = _comparison(summaries)
+    info = procedure.info()
+    summary = {
+        "results": summaries,
+        "comparison": comparison,
+        "data": {"path": str(path), "name": path.name, "sha256": procedure.sha256,
+                 "n_applications": len(apps),
+                 "n_failed_upstream": int(sum(getattr(a, "status", "ok") != "ok" for a in apps)),
+                 "info": _jsonable(info)},
+        "scaling": _scaling_summary(r_ref),
+        "provenance": {
+            "models": {n: {"files": [str(Path(f).name) for f in m.spec.files], "sha256": m.spec.hash}
+                       for n, m in models.items()},
+            "versions": _versions(),
+            "seed": int(options.seed),
+            "options": {"alphas": [float(a) for a in fuzzy.check_alphas(options.alphas)],
+                        "n_boot": options.n_boot, "ci_level": options.ci_level, "mc": options.mc,
+                        "chunk_size": options.chunk_size, "backend": options.backend},
+            "executor": executor.describe(),
+            "timings": stages.timings,
+        },
+    }
+    return StudyResult(summary, studies, mean_cof, example, ids)
+
+
+def _scaling_summary(r_ref: float | None) -> dict | None:
+    if r_ref is None:
+        return None
+    from ..data import scaling
+
+    describe = getattr(scaling, "describe", None)
+    text = describe(r_ref_model=r_ref) if callable(describe) else ""
+    return {"r_ref_model": r_ref, "description": text or
+            f"|r| is scaled so that the tribometer reference power maps to r_ref_model = {r_ref:.6g}"}
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating,)):
+        return float(obj)
+    if isinstance(obj, (str, int, float, bool)) or obj is None:
+        return obj
+    return str(obj)
+
+
+def _example(apps, studies: dict[str, ModelStudy], opts: StudyOptions) -> dict:
+    """Bias series of one application for every model (Figs. 9, 13, 16).
+
+    The application is ``opts.example_application`` or the first one usable by all models.
+    Returns {"application", "time" (T,) s from the start, "biases": model -> {signal -> (T,)}}.
+    """
+    usable = None
+    for i, app in enumerate(apps):
+        ok = all(np.isfinite(ms.nominal[i]) for ms in studies.values())
+        if (opts.example_application is None and ok) or app.id == opts.example_application:
+            usable = i
+            break
+    if usable is None:
+        return {}
+    app = apps[usable]
+    time = np.asarray(app.time, dtype=np.float64) - float(app.time[0])
+    biases: dict[str, dict] = {}
+    for name, ms in studies.items():
+        rec = ms.records[usable]
+        if not np.isfinite(ms.nominal[usable]):
+            continue
+        if ms.grid.dim == 1:
+            biases[name] = {"mu": np.asarray(app.mu, dtype=np.float64) - rec.params[ms.parameter_names[0]]}
+        else:
+            series = fit_bias_series(app, _law(model_by_name(name)), opts.fit_options)
+            if series:
+                biases[name] = series
+    return {"application": int(app.id), "time": time, "biases": biases}

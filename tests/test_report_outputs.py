@@ -1,0 +1,107 @@
+"""Figures, applications.csv, summary.json and report.html from a hand-built study result."""
+
+import base64
+import csv
+import io
+import json
+import re
+
+import numpy as np
+import pytest
+
+from modelgen.report import write
+from modelgen.uq import fuzzy, study
+
+
+def _model_study(name, label, dim, n=60, seed=0):
+    rng = np.random.default_rng(seed)
+    grid = fuzzy.Grid(dim, fuzzy.DEFAULT_ALPHAS)
+    base = rng.normal(0.05, 0.2, n)
+    spread = 0.15 if dim == 1 else 0.01
+    # max Re linear in the band offsets: corners are the extremes
+    values = base[:, None] + spread * grid.points.sum(axis=1)[None, :]
+    names = ("mu",) if dim == 1 else ("alpha", "beta")
+    records = []
+    for i in range(n):
+        rec = study.AppRecord(name, i + 1, "ok", "", params={k: 0.4 + 0.01 * i for k in names},
+                              coulomb={"mu_mean": 0.4, "mu_min": 0.35, "mu_max": 0.47},
+                              bands={"mu": (-0.05, 0.07)} if dim == 1 else {"mu": (-0.01, 0.01), "T_p": (-2.0, 3.0)})
+        records.append(rec)
+    records[3].status, records[3].reason = "failed", "identification did not converge"
+    values[3] = np.nan
+    nominal = values[:, grid.peak].copy()
+    lo, hi = grid.corner_envelope(values)
+    ms = study.ModelStudy(name, label, label.lower(), names, {k: "1/s" for k in names}, records, grid, values,
+                          nominal, np.fmin(lo[0], nominal), np.fmax(hi[0], nominal),
+                          {k: np.where(np.isfinite(nominal), 1.0 + 0.01 * np.arange(n), np.nan) for k in names})
+    ms.summary = study._summarise(ms, study.StudyOptions(n_boot=200, seed=3))
+    return ms
+
+
+@pytest.fixture(scope="module")
+def result():
+    models = {"m_coulomb": _model_study("m_coulomb", "Coulomb", 1),
+              "m_ostermeyer": _model_study("m_ostermeyer", "Ostermeyer", 2, seed=1)}
+    t = np.arange(200) * 0.1
+    example = {"application": 1, "time": t,
+               "biases": {"m_coulomb": {"mu": 0.02 * np.sin(t)},
+                          "m_ostermeyer": {"mu": 0.005 * np.sin(t), "T_p": np.cos(t)}}}
+    summary = {"results": {k: m.summary for k, m in models.items()},
+               "comparison": study._comparison({k: m.summary for k, m in models.items()}),
+               "data": {"path": "/x/proc.parquet", "name": "proc.parquet", "sha256": "ab" * 32,
+                        "n_applications": 60, "n_failed_upstream": 0, "info": {}},
+               "scaling": None,
+               "provenance": {"models": {k: {"files": [f"{k}.toml"], "sha256": "cd" * 32} for k in models},
+                              "versions": {"modelgen": "0.1.0"}, "seed": 3,
+                              "executor": {"kind": "in-process", "workers": 1}, "timings": {"fit": 1.0}}}
+    return study.StudyResult(summary, models, np.linspace(0.3, 0.5, 60), example, np.arange(1, 61))
+
+
+def test_summary_numbers(result):
+    c = result.summary["results"]["m_coulomb"]
+    o = result.summary["results"]["m_ostermeyer"]
+    for r in (c, o):
+        p = r["p_stable"]
+        assert p["min"] <= p["nominal"] <= p["max"]
+        assert r["n_applications"] == 59 and r["n_failed"] == 1
+        assert r["failure_reasons"] == {"identification did not converge": 1}
+        # the linear test function has its extremes at the corners
+        assert r["fuzzy"]["corners_are_extremes"]
+        assert r["fuzzy"]["lower"][0] == pytest.approx(p["min"])
+        assert r["fuzzy"]["upper"][0] == pytest.approx(p["max"])
+        assert r["fuzzy"]["lower"][-1] == r["fuzzy"]["upper"][-1] == p["nominal"]
+        assert r["bootstrap"]["nominal"]["lo"] <= p["nominal"] <= r["bootstrap"]["nominal"]["hi"]
+    assert (c["p_stable"]["max"] - c["p_stable"]["min"]) > 3 * (o["p_stable"]["max"] - o["p_stable"]["min"])
+    assert c["fuzzy"]["points_per_application"] == 9 and o["fuzzy"]["points_per_application"] == 81
+    assert "narrows the model-error interval" in result.summary["comparison"]["sentence"]
+
+
+def test_write_outputs(result, tmp_path):
+    eq = {"m_coulomb": [("Friction law", "F_r = μ F_n")]}
+    paths = write.write_outputs(result, tmp_path, eq)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["results"]["m_coulomb"]["n_failed"] == 1
+    pngs = [p for p in summary["outputs"] if p.endswith(".png")]
+    assert pngs == ["mean_cof_histogram.png", "cdf_m_coulomb.png", "cdf_m_ostermeyer.png",
+                    "parameters_m_ostermeyer.png", "bias_m_coulomb.png", "bias_m_ostermeyer.png",
+                    "comparison_nominal.png", "comparison_bias.png", "comparison_bands.png",
+                    "fuzzy_p_stable.png"]
+    html = (tmp_path / "report.html").read_text()
+    # every figure is embedded (base64 PNG, no external references)
+    embedded = re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', html)
+    assert len(embedded) == len(pngs)
+    for name, b64 in zip(pngs, embedded):
+        assert base64.b64decode(b64) == (tmp_path / name).read_bytes()
+        assert f'id="{name}"' in html
+    assert "F_r = μ F_n" in html
+    assert "identification did not converge" in html
+    assert not list(tmp_path.glob(".*.tmp"))
+    rows = list(csv.DictReader(io.StringIO((tmp_path / "applications.csv").read_text())))
+    assert len(rows) == 120
+    failed = [r for r in rows if r["status"] == "failed"]
+    assert [(r["model"], r["application"], r["max_re_nominal"]) for r in failed] == \
+        [("m_coulomb", "4", ""), ("m_ostermeyer", "4", "")]
+    ok = rows[0]
+    assert float(ok["max_re_min"]) <= float(ok["max_re_nominal"]) <= float(ok["max_re_max"])
+    assert ok["stable_nominal"] in ("true", "false")
+    assert set(paths) >= {"summary.json", "applications.csv", "report.html"}
