@@ -1,0 +1,87 @@
+"""Overview plot of a whole procedure, as the paper's Fig. 6: COF and temperature over
+sample number, plus the friction-power schedule |F_n v|.
+
+The samples are streamed and reduced to a min/max envelope of about ``bins`` bins, so
+the plot costs the same for 2.3 million or 23 million samples.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import UserError
+
+
+def _envelope(values: np.ndarray, width: int):
+    n = len(values)
+    starts = np.arange(0, n, width)
+    with np.errstate(all="ignore"):
+        v = np.where(np.isfinite(values), values, np.nan)
+        if np.isnan(v).all():
+            nan = np.full(len(starts), np.nan)
+            return starts, nan, nan, nan
+        lo = np.fmin.reduceat(v, starts)
+        hi = np.fmax.reduceat(v, starts)
+        counts = np.add.reduceat(np.isfinite(v).astype(float), starts)
+        mean = np.add.reduceat(np.nan_to_num(v), starts) / np.where(counts > 0, counts, np.nan)
+    return starts, lo, hi, mean
+
+
+def plot_procedure(procedure, out, bins: int = 4000) -> Path:
+    """Write the overview PNG of ``procedure`` (a :class:`~modelgen.data.read.Procedure`).
+
+    Three stacked panels over the global sample number: (a) COF, (b) temperature in °C,
+    (c) friction power |F_n v| in W; min/max envelope per bin with the bin mean as a
+    line; failed applications shaded. Returns the output path.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    total = sum(a.n_samples for a in procedure.index)
+    width = max(1, math.ceil(total / bins))
+    series = {"mu": [], "temperature": [], "power": []}
+    x_parts, failed = [], []
+    offset = 0
+    for app in procedure.applications():
+        data = {"mu": app.mu, "temperature": app.temperature, "power": app.power}
+        for name, values in data.items():
+            starts, lo, hi, mean = _envelope(values, width)
+            series[name].append((lo, hi, mean))
+        x_parts.append(offset + starts)
+        if app.status != "ok":
+            failed.append((offset, offset + app.n_samples))
+        offset += app.n_samples
+    x = np.concatenate(x_parts) if x_parts else np.zeros(0)
+
+    labels = {"mu": "COF μ (–)", "temperature": "temperature (°C)", "power": "|F_n v| (W)"}
+    fig, axes = plt.subplots(3, 1, figsize=(10, 7.5), sharex=True,
+                             gridspec_kw={"height_ratios": [3, 3, 1.6]})
+    for ax, (name, parts), color in zip(axes, series.items(), ("tab:blue", "tab:red", "tab:gray")):
+        lo, hi, mean = (np.concatenate([p[i] for p in parts]) if parts else np.zeros(0)
+                        for i in range(3))
+        ax.fill_between(x, lo, hi, color=color, alpha=0.35, linewidth=0, step="post")
+        ax.plot(x, mean, color=color, linewidth=0.6)
+        ax.set_ylabel(labels[name])
+        ax.grid(alpha=0.3)
+        for a, b in failed:
+            ax.axvspan(a, b, color="orange", alpha=0.3, linewidth=0)
+    axes[0].set_title(f"{procedure.path.name}: {len(procedure.index)} applications, "
+                      f"{total:,} samples" + (f", {len(failed)} failed (shaded)" if failed else ""))
+    axes[-1].set_xlabel("sample number")
+    fig.tight_layout()
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_name(f".{out.name}.tmp.png")
+        fig.savefig(tmp, dpi=110)
+        tmp.replace(out)
+    except OSError as exc:
+        raise UserError(f"cannot write plot: {exc.strerror or exc}", source=str(out)) from None
+    finally:
+        plt.close(fig)
+    return out
