@@ -1,0 +1,151 @@
+"""Sparse regression (sequentially thresholded ridge) with the selection of eq. (21).
+
+:class:`SparseRegression` fits ``y ~ Theta @ xi`` with few non-zero coefficients.
+For a given threshold ``tau`` it runs STRidge (Rudy et al. 2017): solve a ridge problem on
+the active terms, drop terms whose *normalised* coefficient is below ``tau``, repeat until
+the support stops changing, then refit the support by plain least squares.
+Columns of ``Theta`` and the target are normalised to unit RMS first, so ``tau`` reads as
+"a term contributing less than ``tau`` times the RMS of the target is dropped", whatever the
+units of the columns.
+
+The threshold itself is chosen by eq. (21) of the paper evaluated on *contiguous*
+hold-out blocks (random rows would leak: neighbouring samples of smoothed 100 Hz signals
+are nearly identical)::
+
+    score(tau) = mean_b ||y_b - Theta_b xi_tau^(-b)||^2 / ||y_b||^2 + epsilon * kappa(Theta) * ||xi_tau||_0
+
+with ``xi_tau^(-b)`` fitted without block ``b`` and ``kappa`` the condition number of the
+column-normalised library. Everything is float64 and works on Gram matrices, so each
+candidate threshold costs a few k x k solves.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["SparseRegression"]
+
+
+def _solve(G: np.ndarray, h: np.ndarray, active: np.ndarray, ridge: float) -> np.ndarray:
+    xi = np.zeros(G.shape[0])
+    if active.any():
+        Ga = G[np.ix_(active, active)]
+        if ridge:
+            Ga = Ga + ridge * np.eye(Ga.shape[0])
+        try:
+            xi[active] = np.linalg.solve(Ga, h[active])
+        except np.linalg.LinAlgError:
+            xi[active] = np.linalg.lstsq(Ga, h[active], rcond=None)[0]
+    return xi
+
+
+def stridge(G: np.ndarray, h: np.ndarray, tau: float, ridge: float, max_iter: int,
+            active: np.ndarray | None = None) -> np.ndarray:
+    """Sequentially thresholded ridge on normal equations ``G xi = h`` (normalised units)."""
+    active = np.ones(G.shape[0], dtype=bool) if active is None else active.copy()
+    for _ in range(max_iter):
+        xi = _solve(G, h, active, ridge)
+        keep = active & (np.abs(xi) >= tau)
+        if np.array_equal(keep, active):
+            break
+        active = keep
+    return _solve(G, h, active, 0.0)
+
+
+class SparseRegression:
+    """Sparse linear regression ``y = Theta @ xi`` (fit/predict).
+
+    Parameters
+    ----------
+    threshold: fixed normalised threshold; ``None`` searches it by eq. (21).
+    epsilon: weight of the ``kappa * ||xi||_0`` penalty (dimensionless; the error term is a
+        relative squared error).
+    ridge: ridge weight on the normalised problem (relative to the unit column norms).
+    n_blocks: number of contiguous hold-out blocks.
+    n_thresholds: size of the geometric part of the threshold grid.
+    max_iter: STRidge iterations per threshold.
+
+    Learned attributes: ``coef_`` (m, k) or (k,) in the units of ``y``/``Theta``;
+    ``support_`` bool like ``coef_``; ``threshold_`` (m,); ``score_`` (m,) the eq. (21)
+    value at the chosen threshold; ``condition_number_`` of the normalised library;
+    ``thresholds_`` (m, n_grid) and ``scores_`` (m, n_grid) the searched grid.
+    """
+
+    def __init__(self, threshold: float | None = None, epsilon: float = 1e-6, ridge: float = 1e-9,
+                 n_blocks: int = 5, n_thresholds: int = 40, max_iter: int = 25):
+        self.threshold = threshold
+        self.epsilon = epsilon
+        self.ridge = ridge
+        self.n_blocks = n_blocks
+        self.n_thresholds = n_thresholds
+        self.max_iter = max_iter
+
+    def fit(self, Theta, y) -> "SparseRegression":
+        """Fit ``Theta`` (n, k) to ``y`` (n,) or (n, m); each target column separately."""
+        Theta = np.asarray(Theta, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        single = y.ndim == 1
+        Y = y[:, None] if single else y
+        n, k = Theta.shape
+        if Y.shape[0] != n:
+            raise ValueError(f"Theta has {n} rows but y has {Y.shape[0]}")
+        col = np.sqrt(np.mean(Theta**2, axis=0))
+        usable = col > 0
+        col = np.where(usable, col, 1.0)
+        X = Theta / col
+        G = X.T @ X
+        evals = np.linalg.eigvalsh(G[np.ix_(usable, usable)])
+        kappa = float(np.sqrt(evals[-1] / evals[0])) if evals[0] > 0 else np.inf
+        self.condition_number_ = kappa
+        penalty = self.epsilon * min(kappa, 1e12)
+
+        edges = np.linspace(0, n, self.n_blocks + 1).astype(int)
+        blocks = [(X[a:b], a, b) for a, b in zip(edges[:-1], edges[1:])]
+        Gb = [Xb.T @ Xb for Xb, _, _ in blocks]
+
+        coefs, thresholds, scores, grids, all_scores = [], [], [], [], []
+        for t in range(Y.shape[1]):
+            ys = np.sqrt(np.mean(Y[:, t] ** 2))
+            yn = Y[:, t] / ys if ys > 0 else Y[:, t]
+            h = X.T @ yn
+            hb = [Xb.T @ yn[a:b] for Xb, a, b in blocks]
+            yyb = [float(yn[a:b] @ yn[a:b]) for _, a, b in blocks]
+            if self.threshold is not None:
+                grid = np.array([float(self.threshold)])
+            else:
+                full = np.abs(_solve(G, h, usable, self.ridge))[usable]
+                mags = np.sort(full[full > 0])
+                if mags.size:
+                    geo = np.geomspace(mags[0] * 0.5, mags[-1], self.n_thresholds)
+                    mids = np.sqrt(mags[:-1] * mags[1:])
+                    grid = np.unique(np.concatenate([[0.0], geo, mids]))
+                else:
+                    grid = np.array([0.0])
+            sc = np.empty(grid.size)
+            for i, tau in enumerate(grid):
+                err = 0.0
+                for Gi, hi, yyi in zip(Gb, hb, yyb):
+                    xi = stridge(G - Gi, h - hi, tau, self.ridge, self.max_iter, usable)
+                    res = yyi - 2.0 * xi @ hi + xi @ Gi @ xi
+                    err += max(res, 0.0) / yyi if yyi > 0 else 0.0
+                xi_all = stridge(G, h, tau, self.ridge, self.max_iter, usable)
+                sc[i] = err / len(blocks) + penalty * np.count_nonzero(xi_all)
+            best = int(np.argmin(sc)) if self.threshold is None else 0
+            xi = stridge(G, h, grid[best], self.ridge, self.max_iter, usable)
+            coefs.append(xi * (ys if ys > 0 else 1.0) / col)
+            thresholds.append(grid[best])
+            scores.append(sc[best])
+            grids.append(grid)
+            all_scores.append(sc)
+        coef = np.array(coefs)
+        self.coef_ = coef[0] if single else coef
+        self.support_ = self.coef_ != 0
+        self.threshold_ = np.array(thresholds)
+        self.score_ = np.array(scores)
+        self.thresholds_ = grids
+        self.scores_ = all_scores
+        return self
+
+    def predict(self, Theta) -> np.ndarray:
+        """``Theta`` (n, k) -> predictions (n,) or (n, m)."""
+        return np.asarray(Theta, dtype=np.float64) @ np.asarray(self.coef_).T

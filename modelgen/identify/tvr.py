@@ -1,0 +1,194 @@
+"""Total-Variation-Regularised differentiation of noisy signals (paper section 2.3.3).
+
+The paper (after Chartrand 2011) finds the derivative ``w`` of noisy data ``f`` on
+``[0, T]`` by minimising eq. (23)::
+
+    F(w) = alpha * integral |w'| dt + 1/2 * integral (A w - f)^2 dt,
+
+``A`` being integration from 0.  We solve the same problem in the *antiderivative*
+domain.  Write ``u = c + A w`` (the smoothed signal; ``c`` a free integration
+constant); then ``w = u'``, ``|w'| = |u''|`` and eq. (23) becomes::
+
+    J(u) = alpha * integral |u''| dt + 1/2 * integral (u - f)^2 dt,
+
+minimised over ``u``.  This is eq. (23) with the integration constant optimised instead
+of pinned to the first (noisy) sample ``f(0)``, which is Chartrand's choice.
+
+Discretisation (uniform grid ``t_i = i*dt``, ``i = 0..n-1``):
+
+* ``(D2 u)_i = (u_i - 2 u_{i+1} + u_{i+2}) / dt^2`` for ``i = 0..n-3`` (second differences
+  at the interior points only; no boundary rows, so both ends are *natural*: nothing is
+  imposed on ``u`` or ``w`` there);
+* ``|z|`` is replaced by ``sqrt(z^2 + eps)`` as in eq. (26);
+* both integrals by the rectangle rule (weight ``dt`` per node), so that the discrete
+  functional converges to the continuous one as ``dt -> 0`` and ``alpha`` does not depend
+  on the number of samples.
+
+The minimiser is found by lagged diffusivity (the fixed-point form of eq. (27)):
+with ``Q_k = diag(1/sqrt((D2 u_k)^2 + eps))``, each iteration solves the symmetric
+positive-definite *pentadiagonal* system ``(I + alpha D2^T Q_k D2) u_{k+1} = f`` by a
+banded Cholesky factorisation (:func:`scipy.linalg.solveh_banded`), O(n) per iteration.
+Each step minimises a quadratic majoriser of ``J``, so ``J`` decreases monotonically.
+Iteration stops when the relative change of the derivative ``||w_{k+1} - w_k|| / ||w_{k+1}||``
+falls below ``tol`` (not after a fixed count; ``max_iter`` only guards).
+
+Normalisation (what ``alpha`` means).  The signal is centred and divided by its
+standard deviation ``S`` before solving and the result is scaled back, so the
+derivative is exactly equivariant in amplitude: ``differentiate(k*f) == k*differentiate(f)``.
+With the signal in units of ``S`` and time in seconds, ``alpha`` has units of s^2 (the
+TV term is ``alpha * integral |u''|``, the fidelity term ``integral (u - f)^2``); it does
+not depend on the sampling rate, the number of samples or the amplitude.  ``eps`` is
+``(eps_rel / alpha)^2`` in the same units: curvatures below ``eps_rel/alpha`` (signal
+standard deviations per s^2) are penalised quadratically instead of absolutely.
+
+The derivative at the nodes is the central difference of ``u`` (second-order one-sided
+differences at the two end nodes).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import solveh_banded
+
+__all__ = ["differentiate", "smooth", "TVRInfo"]
+
+
+@dataclass(frozen=True)
+class TVRInfo:
+    """Convergence record of one :func:`smooth` call.
+
+    iterations: lagged-diffusivity steps taken; converged: the tolerance was met;
+    change: final relative change of the derivative; functional: final value of the
+    normalised functional ``J`` (signal in units of its standard deviation, per second).
+    scale: the standard deviation used to normalise the signal (signal units).
+    """
+
+    iterations: int
+    converged: bool
+    change: float
+    functional: float
+    scale: float
+
+
+def _check(signal, dt, alpha) -> np.ndarray:
+    from modelgen.errors import UserError
+
+    f = np.asarray(signal, dtype=np.float64)
+    if f.ndim != 1:
+        raise UserError(f"signal must be 1-D, got shape {f.shape}")
+    if f.size < 3:
+        raise UserError(f"signal needs at least 3 samples, got {f.size}")
+    if not np.all(np.isfinite(f)):
+        raise UserError("signal contains NaN or infinite values")
+    if not (np.isfinite(dt) and dt > 0):
+        raise UserError(f"dt must be a positive number of seconds, got {dt!r}")
+    if not (np.isfinite(alpha) and alpha > 0):
+        raise UserError(f"alpha must be positive (units s^2), got {alpha!r}")
+    return f
+
+
+def _gradient(u: np.ndarray, dt: float) -> np.ndarray:
+    """Derivative of ``u`` (n,) at the nodes: central inside, 2nd-order one-sided at the ends."""
+    w = np.empty_like(u)
+    w[1:-1] = (u[2:] - u[:-2]) / (2.0 * dt)
+    w[0] = (-3.0 * u[0] + 4.0 * u[1] - u[2]) / (2.0 * dt)
+    w[-1] = (3.0 * u[-1] - 4.0 * u[-2] + u[-3]) / (2.0 * dt)
+    return w
+
+
+def _second_difference(u: np.ndarray, dt: float) -> np.ndarray:
+    return (u[:-2] - 2.0 * u[1:-1] + u[2:]) / (dt * dt)
+
+
+def _system(q: np.ndarray, n: int, scale: float) -> np.ndarray:
+    """Upper banded form (3, n) of ``I + scale * D2^T diag(q) D2`` with unit-stencil D2.
+
+    ``q`` has n-2 entries (one per second-difference row); ``scale`` carries alpha/dt^4.
+    """
+    qp = np.zeros(n + 2)
+    qp[2:n] = q
+    ab = np.empty((3, n))
+    ab[2] = 1.0 + scale * (qp[2:] + 4.0 * qp[1:-1] + qp[:-2])
+    ab[1, 1:] = -2.0 * scale * (qp[2:n + 1] + qp[1:n])
+    ab[1, 0] = 0.0
+    ab[0, 2:] = scale * q
+    ab[0, :2] = 0.0
+    return ab
+
+
+def smooth(
+    signal,
+    dt: float,
+    alpha: float,
+    *,
+    eps_rel: float = 1e-2,
+    tol: float = 1e-4,
+    max_iter: int = 200,
+    return_info: bool = False,
+):
+    """TV-regularised smoothing: the minimiser ``u`` of ``J`` and its derivative ``w = u'``.
+
+    Parameters
+    ----------
+    signal: (n,) samples, uniformly spaced, any unit ``[f]``; n >= 3.
+    dt: sampling interval in s.
+    alpha: regularisation weight in s^2 (signal normalised to unit standard deviation);
+        larger is smoother. Independent of the rate, the length and the amplitude.
+    eps_rel: the ``e`` of eq. (26) as ``(eps_rel/alpha)^2`` (dimensionless factor).
+    tol: stop when the relative change of the derivative between iterations is below it.
+    max_iter: guard on the number of iterations.
+    return_info: also return a :class:`TVRInfo`.
+
+    Returns
+    -------
+    (u, w) each (n,) float64 — smoothed signal in ``[f]`` and derivative in ``[f]/s``;
+    with ``return_info`` a third item, the :class:`TVRInfo`.
+    """
+    f = _check(signal, dt, alpha)
+    n = f.size
+    centre = float(np.mean(f))
+    scale = float(np.std(f))
+    if not scale > 0.0:
+        u = np.full(n, centre)
+        w = np.zeros(n)
+        info = TVRInfo(0, True, 0.0, 0.0, 0.0)
+        return (u, w, info) if return_info else (u, w)
+    g = (f - centre) / scale
+    eps = (eps_rel / alpha) ** 2
+    stencil = alpha / dt**4
+
+    u = g
+    w = _gradient(u, dt)
+    change = np.inf
+    converged = False
+    it = 0
+    for it in range(1, max_iter + 1):
+        z = _second_difference(u, dt) * dt * dt  # unit-stencil second difference
+        q = 1.0 / np.sqrt(z * z / dt**4 + eps)
+        u = solveh_banded(_system(q, n, stencil), g, check_finite=False)
+        w_new = _gradient(u, dt)
+        norm = np.linalg.norm(w_new)
+        change = np.linalg.norm(w_new - w) / norm if norm > 0 else 0.0
+        w = w_new
+        if change < tol:
+            converged = True
+            break
+    d2 = _second_difference(u, dt)
+    functional = alpha * np.sum(np.sqrt(d2 * d2 + eps)) * dt + 0.5 * np.sum((u - g) ** 2) * dt
+    info = TVRInfo(it, converged, float(change), float(functional), scale)
+    u_out = centre + scale * u
+    w_out = scale * w
+    return (u_out, w_out, info) if return_info else (u_out, w_out)
+
+
+def differentiate(signal, dt: float, alpha: float, **options) -> np.ndarray:
+    """TV-regularised derivative of ``signal`` (n,) sampled every ``dt`` s, in ``[signal]/s``.
+
+    ``alpha`` (s^2) weighs total variation of the derivative against fidelity; ``options``
+    are those of :func:`smooth` (``eps_rel``, ``tol``, ``max_iter``). Same length as the
+    signal. See the module docstring for the functional, discretisation and boundaries.
+    """
+    options.pop("return_info", None)
+    return smooth(signal, dt, alpha, **options)[1]
