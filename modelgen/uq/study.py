@@ -62,8 +62,9 @@ class AppRecord:
 
     ``params``: law parameters in tribometer units; ``grid_params`` (P, n_law): refits at
     the grid points of the band (the peak row holds the nominal fit) or None for laws
-    without states; ``coulomb``: mean/min/max of the measured COF; ``bands``: bias band
-    (lo, hi) per signal relative to the fitted law (lo <= 0 <= hi).
+    without states; ``coulomb``: mean/min/max of the smoothed measured COF; ``bands``:
+    bias band (lo, hi) per signal relative to the fitted law; ``trace``: downsampled bias
+    series {"time" s, "mu", "T_p" °C} for the bias figures, or None.
     """
 
     model: str
@@ -74,6 +75,7 @@ class AppRecord:
     grid_params: np.ndarray | None = None
     coulomb: dict = field(default_factory=dict)
     bands: dict = field(default_factory=dict)
+    trace: dict | None = None
 
 
 @dataclass
@@ -128,69 +130,101 @@ def _law(model):
     return model.symbolic.friction_law
 
 
-def coulomb_stats(mu: np.ndarray) -> dict:
-    """Mean, min and max of the finite measured COF samples of one application."""
-    x = cdf.finite(mu)
-    if x.size == 0:
-        return {}
-    return {"mu_mean": float(x.mean()), "mu_min": float(x.min()), "mu_max": float(x.max())}
+_PREPARED: dict = {}
 
 
-def _fit_one(model_name: str, app, grid: fuzzy.Grid, fit_options) -> AppRecord:
-    rec = AppRecord(model_name, int(app.id), "ok", "")
-    stats = coulomb_stats(app.mu)
-    if not stats:
-        rec.status, rec.reason = "failed", "no finite COF samples"
-        return rec
-    rec.coulomb = stats
-    model = model_by_name(model_name)
-    law = _law(model)
-    if not law.states:
-        rec.params = {str(law.params[0]): stats["mu_mean"]}
-        rec.bands = {"mu": (stats["mu_min"] - stats["mu_mean"], stats["mu_max"] - stats["mu_mean"])}
-        return rec
-    from ..identify.fit import fit_application
+def _prepared(name: str):
+    """The model's friction law prepared for fitting (library, simulator), once per process."""
+    if name not in _PREPARED:
+        from ..identify.fit import prepare
 
-    fit = fit_application(app, law, fit_options)
-    if fit.status != "ok":
-        rec.status, rec.reason = "failed", fit.reason or "identification failed"
+        _PREPARED[name] = prepare(_law(model_by_name(name)))
+    return _PREPARED[name]
+
+
+def _coulomb_record(name: str, fit) -> AppRecord:
+    """Coulomb path from a fit's smoothed-COF statistics: the constant COF is the mean."""
+    rec = AppRecord(name, int(fit.application), "ok", "")
+    c = fit.coulomb
+    if not c or not all(np.isfinite([c.get("mu_mean"), c.get("mu_min"), c.get("mu_max")])):
+        rec.status, rec.reason = "failed", fit.reason or "no usable COF samples"
         return rec
-    rec.params = {k: float(v) for k, v in fit.params.items()}
-    rec.bands = {"mu": tuple(map(float, fit.mu_band)), "T_p": tuple(map(float, fit.T_band))}
-    lo = np.array([min(rec.bands["mu"][0], 0.0), min(rec.bands["T_p"][0], 0.0)])
-    hi = np.array([max(rec.bands["mu"][1], 0.0), max(rec.bands["T_p"][1], 0.0)])
-    shifts = grid.shifts(lo, hi)
-    others = np.arange(len(grid)) != grid.peak
-    names = [str(p) for p in law.params]
-    out = np.empty((len(grid), len(names)))
-    out[grid.peak] = [rec.params[n] for n in names]
-    out[others] = np.asarray(fit.refit(shifts[others]), dtype=np.float64).reshape(-1, len(names))
-    rec.grid_params = out
+    rec.coulomb = dict(c)
+    rec.params = {str(_law(model_by_name(name)).params[0]): c["mu_mean"]}
+    rec.bands = {"mu": (c["mu_min"] - c["mu_mean"], c["mu_max"] - c["mu_mean"])}
+    if fit.trace is not None:
+        rec.trace = {"time": fit.trace["time"], "mu": fit.trace["mu"] - c["mu_mean"]}
     return rec
+
+
+def _law_record(name: str, fit, grid: fuzzy.Grid) -> AppRecord:
+    """Law with states: nominal parameters and refits at every grid point of the band."""
+    rec = AppRecord(name, int(fit.application), fit.status, fit.reason, coulomb=dict(fit.coulomb))
+    rec.params = {k: float(v) for k, v in fit.params.items()}
+    if fit.status != "ok":
+        rec.reason = rec.reason or "identification failed"
+        return rec
+    rec.bands = {"mu": tuple(map(float, fit.mu_band)), "T_p": tuple(map(float, fit.T_band))}
+    lo = np.minimum([rec.bands["mu"][0], rec.bands["T_p"][0]], 0.0)
+    hi = np.maximum([rec.bands["mu"][1], rec.bands["T_p"][1]], 0.0)
+    shifts = grid.shifts(lo, hi)
+    names = [str(p) for p in _law(model_by_name(name)).params]
+    order = [list(fit.params).index(k) for k in names]
+    others = np.arange(len(grid)) != grid.peak
+    out = np.empty((len(grid), len(names)))
+    out[grid.peak] = [rec.params[k] for k in names]
+    out[others] = np.asarray(fit.refit(shifts[others]), dtype=np.float64)[:, order]
+    rec.grid_params = out
+    if fit.trace is not None:
+        t = fit.trace
+        rec.trace = {"time": t["time"], "mu": t["mu"] - t["mu_sim"]}
+        if "T" in t:
+            rec.trace["T_p"] = t["T"] - t["T_sim"]
+    return rec
+
+
+def _failure(name: str, app_id: int, exc: Exception) -> AppRecord:
+    last = traceback.extract_tb(exc.__traceback__)[-1]
+    return AppRecord(name, int(app_id), "failed",
+                     f"{type(exc).__name__}: {exc} ({Path(last.filename).name}:{last.lineno})")
 
 
 def fit_chunk(task: tuple) -> list[AppRecord]:
     """Executor task: fit every model to every application of one chunk.
 
-    ``task = (model_names, applications, alphas, fit_options)``. An application failed
-    upstream, or one whose fit fails or raises, becomes a record with status "failed"
-    and the reason.
+    ``task = (model_names, applications, alphas, fit_options)``. Laws with states are
+    fitted per application; the Coulomb path takes the smoothed-COF statistics of the
+    same fit (identical to fitting the Coulomb law, without smoothing twice). An
+    application failed upstream, or whose fit fails or raises, becomes a record with its
+    status and reason.
     """
+    from ..identify.fit import fit_application
+
     model_names, apps, alphas, fit_options = task
-    grids = {1: fuzzy.Grid(1, alphas), 2: fuzzy.Grid(2, alphas)}
+    grid = fuzzy.Grid(2, alphas)
+    stateful = [n for n in model_names if _law(model_by_name(n)).states]
     out = []
     for app in apps:
+        fits, errors = {}, {}
+        for name in stateful or model_names[:1]:
+            try:
+                fits[name] = fit_application(app, _prepared(name), fit_options)
+            except Exception as exc:  # one bad application must not stop the study
+                errors[name] = exc
         for name in model_names:
+            if name in stateful:
+                if name in errors:
+                    out.append(_failure(name, app.id, errors[name]))
+                else:
+                    out.append(_law_record(name, fits[name], grid))
+                continue
+            source = next(iter(fits.values()), None)
             if getattr(app, "status", "ok") != "ok":
                 out.append(AppRecord(name, int(app.id), "failed", app.reason or "failed upstream"))
-                continue
-            dim = 2 if _law(model_by_name(name)).states else 1
-            try:
-                out.append(_fit_one(name, app, grids[dim], fit_options))
-            except Exception as exc:  # one bad application must not stop a 461-application study
-                last = traceback.extract_tb(exc.__traceback__)[-1]
-                out.append(AppRecord(name, int(app.id), "failed",
-                                     f"{type(exc).__name__}: {exc} ({Path(last.filename).name}:{last.lineno})"))
+            elif source is None:
+                out.append(_failure(name, app.id, next(iter(errors.values()))))
+            else:
+                out.append(_coulomb_record(name, source))
     return out
 
 
@@ -235,13 +269,13 @@ def reference_power(model_name: str, backend: str) -> float:
     return abs(f_n0 * p["v_belt"])
 
 
-def _model_units(model_name: str, params: dict, r_ref_model: float) -> dict:
-    """Law parameters name -> (N,) from tribometer to model units (modelgen.data.scaling)."""
+def _model_units(model_name: str, params: dict, s: float) -> dict:
+    """Law parameters name -> (N,) from tribometer to model units (scale factor ``s``)."""
     if not _law(model_by_name(model_name)).states:
         return dict(params)
     from ..data import scaling
 
-    return scaling.to_model_units(params, r_ref_model=r_ref_model)
+    return scaling.to_model_units(params, s)
 
 
 def _max_real(model_name: str, backend: str, params: dict) -> np.ndarray:
@@ -259,7 +293,7 @@ def _validity_reasons(model_name: str, backend: str, params: dict) -> np.ndarray
     return np.asarray(reason, dtype=object)
 
 
-def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, r_ref: float | None) -> ModelStudy:
+def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s: float | None) -> ModelStudy:
     model = model_by_name(name)
     law = _law(model)
     names = tuple(str(p) for p in law.params)
@@ -277,7 +311,7 @@ def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, r_ref: flo
         else:
             raw[i] = r.grid_params
     flat = {k: raw[idx].reshape(-1, len(names))[:, j] for j, k in enumerate(names)}
-    model_flat = _model_units(name, flat, r_ref) if dim == 2 else flat
+    model_flat = _model_units(name, flat, s) if dim == 2 else flat
     values = np.full((n, P), np.nan)
     if idx.size:
         values[idx] = _max_real(name, opts.backend, model_flat).reshape(idx.size, P)
@@ -285,7 +319,7 @@ def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, r_ref: flo
     invalid = ok & ~np.isfinite(nominal)
     if invalid.any():
         peak_params = {k: raw[invalid][:, grid.peak, j] for j, k in enumerate(names)}
-        peak_model = _model_units(name, peak_params, r_ref) if dim == 2 else peak_params
+        peak_model = _model_units(name, peak_params, s) if dim == 2 else peak_params
         reasons = _validity_reasons(name, opts.backend, peak_model)
         for i, why in zip(np.flatnonzero(invalid), reasons):
             records[i].status = "failed"
@@ -429,13 +463,14 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
         for n in options.models:
             _evaluator(n, options.backend)
         stateful = [n for n, m in models.items() if _law(m).states]
-        r_ref = reference_power(stateful[0], options.backend) if stateful else None
     with stages.stage("data"):
         from ..data import default_procedure, open_procedure
 
         path = Path(data) if data is not None else default_procedure()
         procedure = open_procedure(path, columns)
         apps = list(procedure.applications())
+        scaling_info = _scaling(procedure, stateful[0], options.backend) if stateful else None
+        s = scaling_info["s"] if scaling_info else None
     tasks = [(tuple(options.models), part, tuple(options.alphas), options.fit_options)
              for part in chunks(apps, options.chunk_size)]
     with stages.stage("identification", total=len(tasks)) as advance:
@@ -445,7 +480,7 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
         for rec in part:
             by_model[rec.model].append(rec)
     with stages.stage("stability"):
-        studies = {n: _analyse(n, by_model[n], options, r_ref) for n in options.models}
+        studies = {n: _analyse(n, by_model[n], options, s) for n in options.models}
     with stages.stage("statistics"):
         summaries = {}
         for n, ms in studies.items():
@@ -455,7 +490,12 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
         for k, (n, ms) in enumerate(studies.items()):
             ms.summary["monte_carlo"] = _monte_carlo(ms, options, executor, k, stages)
     ids = np.array([int(a.id) for a in apps], dtype=np.int64)
-    mean_cof = np.array([cdf.finite(a.mu).mean() if cdf.finite(a.mu).size else np.nan for a in apps])
+    mean_cof = np.full(len(apps), np.nan)
+    for i, recs in enumerate(zip(*by_model.values())):
+        for rec in recs:
+            if rec.coulomb.get("mu_mean") is not None:
+                mean_cof[i] = rec.coulomb["mu_mean"]
+                break
     with stages.stage("bias example"):
         example = _example(apps, studies, options)
     comparison = _comparison(summaries)
@@ -467,7 +507,7 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
                  "n_applications": len(apps),
                  "n_failed_upstream": int(sum(getattr(a, "status", "ok") != "ok" for a in apps)),
                  "info": _jsonable(info)},
-        "scaling": _scaling_summary(r_ref),
+        "scaling": scaling_info,
         "provenance": {
             "models": {n: {"files": [str(Path(f).name) for f in m.spec.files], "sha256": m.spec.hash}
                        for n, m in models.items()},
@@ -483,15 +523,19 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
     return StudyResult(summary, studies, mean_cof, example, ids)
 
 
-def _scaling_summary(r_ref: float | None) -> dict | None:
-    if r_ref is None:
-        return None
+def _scaling(procedure, model_name: str, backend: str) -> dict:
+    """Tribometer -> model scale factor s = r_ref_model / P_ref (modelgen.data.scaling)."""
     from ..data import scaling
 
-    describe = getattr(scaling, "describe", None)
-    text = describe(r_ref_model=r_ref) if callable(describe) else ""
-    return {"r_ref_model": r_ref, "description": text or
-            f"|r| is scaled so that the tribometer reference power maps to r_ref_model = {r_ref:.6g}"}
+    r_ref = reference_power(model_name, backend)
+    p_ref = scaling.reference_power(procedure)
+    s = scaling.scale_factor(r_ref, p_ref)
+    return {"s": s, "r_ref_model": r_ref, "p_ref_tribometer_w": p_ref,
+            "description": f"the model's friction power |r| = s·|F_n v| with s = r_ref_model / P_ref = "
+                           f"{r_ref:.4g} / {p_ref:.4g} W = {s:.4g} (r_ref_model = |F_n0 v_belt| of "
+                           f"{model_name} at its defaults, P_ref = median over applications of the mean "
+                           f"tribometer friction power); alpha/s, s·beta, s·gamma, epsilon/s, delta and T0 "
+                           f"unchanged."}
 
 
 def _jsonable(obj):
@@ -516,25 +560,20 @@ def _example(apps, studies: dict[str, ModelStudy], opts: StudyOptions) -> dict:
     The application is ``opts.example_application`` or the first one usable by all models.
     Returns {"application", "time" (T,) s from the start, "biases": model -> {signal -> (T,)}}.
     """
-    usable = None
-    for i, app in enumerate(apps):
-        ok = all(np.isfinite(ms.nominal[i]) for ms in studies.values())
-        if (opts.example_application is None and ok) or app.id == opts.example_application:
-            usable = i
-            break
-    if usable is None:
-        return {}
-    app = apps[usable]
-    time = np.asarray(app.time, dtype=np.float64) - float(app.time[0])
-    biases: dict[str, dict] = {}
+    ids = [int(a.id) for a in apps]
+    if opts.example_application is not None and int(opts.example_application) in ids:
+        pick = ids.index(int(opts.example_application))
+    else:
+        usable = [i for i in range(len(ids)) if all(np.isfinite(ms.nominal[i]) for ms in studies.values())]
+        if not usable:
+            return {}
+        pick = usable[0]
+    biases, time = {}, None
     for name, ms in studies.items():
-        rec = ms.records[usable]
-        if not np.isfinite(ms.nominal[usable]):
-            continue
-        if ms.grid.dim == 1:
-            biases[name] = {"mu": np.asarray(app.mu, dtype=np.float64) - rec.params[ms.parameter_names[0]]}
-        else:
-            series = fit_bias_series(app, _law(model_by_name(name)), opts.fit_options)
-            if series:
-                biases[name] = series
-    return {"application": int(app.id), "time": time, "biases": biases}
+        trace = ms.records[pick].trace
+        if trace is not None and np.isfinite(ms.nominal[pick]):
+            time = np.asarray(trace["time"], dtype=np.float64)
+            biases[name] = {k: np.asarray(v, dtype=np.float64) for k, v in trace.items() if k != "time"}
+    if time is None:
+        return {}
+    return {"application": ids[pick], "time": time - time[0], "biases": biases}
