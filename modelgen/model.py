@@ -3,7 +3,7 @@
 A :class:`Model` is the checked spec of a composed model file plus, derived lazily, its
 :class:`~modelgen.symbolic.SymbolicModel`. Derivations are cached on disk under
 ``paths.cache_dir()/symbolic`` keyed by the hash of the model files, the symbolic code
-version and the sympy version, so only the first load of a model pays for sympy.
+(version and source hash) and the sympy version, so only the first load of a model pays for sympy.
 """
 
 from __future__ import annotations
@@ -106,11 +106,17 @@ def load_model(name_or_path) -> Model:
 
 def cache_path(spec: ModelSpec) -> Path:
     """Where the derivation of ``spec`` is cached."""
+    import hashlib
+
     import sympy
 
-    from .symbolic import SYMBOLIC_VERSION
+    from . import expressions, symbolic
 
-    key = f"{spec.name}-{spec.hash[:20]}-v{SYMBOLIC_VERSION}-sympy{sympy.__version__}.pickle"
+    code = hashlib.sha256()
+    for module in (symbolic, expressions):
+        code.update(Path(module.__file__).read_bytes())
+    key = (f"{spec.name}-{spec.hash[:16]}-v{symbolic.SYMBOLIC_VERSION}-{code.hexdigest()[:12]}"
+           f"-sympy{sympy.__version__}.pickle")
     return paths.cache_dir() / "symbolic" / key
 
 

@@ -103,6 +103,16 @@ class SymbolicModel:
         return sub
 
 
+def _tidy(expr):
+    """Cheap canonical form: cancel rational structure (no trig/hyperbolic simplification)."""
+    if isinstance(expr, sp.MatrixBase):
+        return expr.applyfunc(_tidy)
+    try:
+        return sp.factor_terms(sp.cancel(expr))
+    except (sp.PolynomialError, TypeError, NotImplementedError):
+        return expr
+
+
 def _real(name: str) -> sp.Symbol:
     return sp.Symbol(name, real=True)
 
@@ -174,9 +184,9 @@ def derive(spec: ModelSpec) -> SymbolicModel:
 
     eliminated = _solve_algebraic(mech, algebraic, residuals)
     eliminated_a = _solve_algebraic(mech, algebraic, residuals_a)
-    accel = [sp.simplify(f.subs(eliminated) / m) for f, m in zip(forces, masses)]
+    accel = [_tidy(f.subs(eliminated) / m) for f, m in zip(forces, masses)]
     rhs = sp.Matrix(list(velocities) + accel + [r.subs(eliminated) for r in rates])
-    rhs_a = sp.Matrix(list(velocities) + [sp.simplify(f.subs(eliminated_a) / m) for f, m in zip(forces_a, masses)]
+    rhs_a = sp.Matrix(list(velocities) + [_tidy(f.subs(eliminated_a) / m) for f, m in zip(forces_a, masses)]
                       + [r.subs(eliminated_a) for r in rates_a])
 
     mad = coords + algebraic + fstates
@@ -195,15 +205,18 @@ def derive(spec: ModelSpec) -> SymbolicModel:
         ns.update({name: sym for name, sym in zip(law.inputs, inputs)})
         expr = expressions.to_sympy(cond.tree, ns, vel_of)
         expr = expr.subs({sym: contact[name] for name, sym in zip(law.inputs, inputs)})
-        conditions.append((cond.reason, sp.simplify(expr.subs(at_rest).subs(to_eq))))
+        conditions.append((cond.reason, _tidy(expr.subs(at_rest).subs(to_eq))))
 
     solution, chain, notes, extra = _solve_equilibrium(equations, list(mad), defaults, conditions, to_eq, spec, coords,
                                                  _contact_coords(contact, coords, velocities))
     residual = sp.Matrix(equations).subs(to_eq)
     if solution is not None:
-        equilibrium = {to_eq[s]: sp.simplify(solution[s]) for s in mad}
+        chain = [(to_eq[u], _tidy(value.subs(to_eq))) for u, value in chain]
+        equilibrium = {}
+        for symbol, value in chain:  # params only; repeated subexpressions are left for CSE
+            equilibrium[symbol] = value.subs(equilibrium)
+        equilibrium = {to_eq[s]: equilibrium[to_eq[s]] for s in mad}
         guess = dict(equilibrium)
-        chain = [(to_eq[u], sp.simplify(value.subs(to_eq))) for u, value in chain]
     else:
         equilibrium = None
         chain = []
@@ -213,9 +226,9 @@ def derive(spec: ModelSpec) -> SymbolicModel:
     M, D, K = _mad_matrices(masses, forces_a, residuals_a, rates_a, coords, velocities, algebraic, fstates)
     sub_eq = dict(to_eq)
     sub_eq.update(at_rest)
-    M, D, K = (sp.simplify(mat.subs(sub_eq)) for mat in (M, D, K))
+    M, D, K = (_tidy(mat.subs(sub_eq)) for mat in (M, D, K))
     states = coords + velocities + fstates
-    A = sp.simplify(rhs_a.jacobian(states).subs(sub_eq))
+    A = _tidy(rhs_a.jacobian(states).subs(sub_eq))
 
     rates_m = sp.Matrix(rates_a) if fstates else sp.zeros(0, 1)
     forces_mu = sp.Matrix([mech_expr(c.force, {**contact, **positive}) for c in mech.coordinates])
@@ -227,7 +240,7 @@ def derive(spec: ModelSpec) -> SymbolicModel:
         "df_mu_dmu": _jac(rates_m, fstates, len(fstates)).subs(sub_eq),
         "df_x_dmu": forces_mu.jacobian([placeholder]).subs(placeholder, coefficient).subs(sub_eq),
     }
-    coupling = {key: sp.simplify(value) for key, value in coupling.items()}
+    coupling = {key: _tidy(value) for key, value in coupling.items()}
 
     return SymbolicModel(
         name=spec.name, params=params, coords=coords, velocities=velocities, algebraic=algebraic,
@@ -323,7 +336,7 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
         order.append((unknown, value))
         remaining.remove(unknown)
         pending = [sp.numer(sp.together(e.subs(unknown, value))) for k, e in enumerate(pending) if k != index]
-        pending = [e for e in pending if sp.simplify(e) != 0]
+        pending = [e for e in pending if _tidy(e) != 0]
     roots: list = [None]
     if remaining or pending:
         roots = []
@@ -402,7 +415,7 @@ def _sqrt_args(solution: dict) -> list:
     for expr in solution.values():
         for power in expr.atoms(sp.Pow):
             if power.exp == sp.Rational(1, 2) or power.exp == -sp.Rational(1, 2):
-                if not any(sp.simplify(power.base - a) == 0 for a in args):
+                if not any(_tidy(power.base - a) == 0 for a in args):
                     args.append(power.base)
     return args
 
@@ -452,6 +465,6 @@ def _linear_guess(residual: sp.Matrix, unknowns) -> dict:
         step = J.LUsolve(-r0)
         if any(s.has(sp.nan, sp.zoo, sp.oo) for s in step):
             raise ValueError
-        return {u: sp.simplify(s) for u, s in zip(unknowns, step)}
+        return {u: _tidy(s) for u, s in zip(unknowns, step)}
     except (ValueError, ZeroDivisionError, sp.NonInvertibleMatrixError):
         return zero
