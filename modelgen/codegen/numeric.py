@@ -1,0 +1,44 @@
+"""NumPy counterparts of the C kernel: eigenvalue ordering, Routh-Hurwitz, modal data."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def sort_descending(lam: np.ndarray) -> np.ndarray:
+    """Sort each row of complex ``lam`` (N, n) by descending real part, then imaginary part."""
+    order = np.lexsort((-lam.imag, -lam.real), axis=-1)
+    return np.take_along_axis(lam, order, axis=-1)
+
+
+def hurwitz_stable(c: np.ndarray) -> np.ndarray:
+    """Sign-only stability of polynomials ``c`` (N, n+1), descending powers, vectorised.
+
+    True where every root has negative real part: all coefficients share the sign of
+    ``c[:, 0]`` (Lienard-Chipart necessary condition) and the first column of the
+    Routh array stays positive. NaN rows give False.
+    """
+    c = np.asarray(c, dtype=np.float64)
+    n = c.shape[1] - 1
+    with np.errstate(all="ignore"):
+        c = c * np.sign(c[:, :1])
+        ok = np.all(c[:, 1:] > 0, axis=1) & (c[:, 0] > 0)
+        width = n // 2 + 2
+        row0 = np.zeros((c.shape[0], width))
+        row1 = np.zeros((c.shape[0], width))
+        row0[:, : len(c[0, 0::2])] = c[:, 0::2]
+        row1[:, : len(c[0, 1::2])] = c[:, 1::2]
+        for _ in range(2, n + 1):
+            pivot = row1[:, :1]
+            ok &= pivot[:, 0] > 0
+            nxt = np.zeros_like(row0)
+            nxt[:, :-1] = row0[:, 1:] - row0[:, :1] * row1[:, 1:] / pivot
+            row0, row1 = row1, nxt
+        ok &= row1[:, 0] > 0
+    return ok
+
+
+def modes(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Modal frequency |Im λ| / 2π (Hz) and damping ratio -Re λ / |λ| for every eigenvalue."""
+    with np.errstate(all="ignore"):
+        return np.abs(lam.imag) / (2.0 * np.pi), -lam.real / np.abs(lam)

@@ -1,0 +1,52 @@
+"""``modelgen generate [MODEL...] [--check]``: re-emit generated code (and the model docs pages)."""
+
+from __future__ import annotations
+
+import click
+
+
+@click.command("generate")
+@click.argument("models", nargs=-1)
+@click.option("--check", is_flag=True,
+              help="Do not write; exit 1 naming every generated file that is missing or stale.")
+@click.option("--out", "out", type=click.Path(file_okay=False), default=None,
+              help="Root folder for <model>/ trees (default: the package's generated/ folder).")
+def command(models, check, out):
+    """Re-emit generated/<model>/ (NumPy module, C source and header) for MODELS (default: all shipped)."""
+    from pathlib import Path
+
+    from .. import paths
+    from ..codegen import check as check_model
+    from ..codegen import generate_model
+    from ..model import load_model, shipped_models
+
+    names = list(models) or shipped_models()
+    root = Path(out) if out else paths.generated_dir()
+    loaded = [load_model(name) for name in names]
+    if check:
+        stale = [path for model in loaded for path in check_model(model, root / model.name)]
+        stale += _docs(loaded, check=True)
+        if stale:
+            click.echo("stale generated files (run `modelgen generate`):", err=True)
+            for path in stale:
+                click.echo(f"  {path}", err=True)
+            raise click.exceptions.Exit(1)
+        click.echo(f"generated code is up to date for {', '.join(m.name for m in loaded)}")
+        return
+    for model in loaded:
+        for path in generate_model(model, root / model.name):
+            click.echo(f"wrote {path}")
+    for path in _docs(loaded, check=False):
+        click.echo(f"wrote {path}")
+
+
+def _docs(models, check: bool) -> list:
+    """Docs pages of ``models``: stale ones (``check``) or the ones written.
+
+    Delegates to ``modelgen.commands.docs.write_docs`` when the docs generator is installed.
+    """
+    try:
+        from .docs import write_docs
+    except ImportError:
+        return []
+    return list(write_docs(models, check=check) or [])

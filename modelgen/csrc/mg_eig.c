@@ -1,0 +1,388 @@
+/* Small dense eigenvalue kernel: balancing, Householder reduction to upper
+ * Hessenberg form, Francis double-shift QR on the active window (eigenvalues
+ * only), and polynomial stability tests. See mg_eig.h and docs/codegen.md. */
+#include "mg_eig.h"
+
+#include <complex.h>
+#include <float.h>
+#include <math.h>
+#include <string.h>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+#define A_(i, j) a[(i) * n + (j)]
+
+/* Diagonal similarity by powers of 2 so rows and columns have comparable norms
+ * (Parlett-Reinsch). Exact in floating point; leaves eigenvalues unchanged. */
+static void balance(int n, double *a)
+{
+    int converged = 0;
+    while (!converged) {
+        converged = 1;
+        for (int i = 0; i < n; i++) {
+            double col = 0.0, row = 0.0;
+            for (int j = 0; j < n; j++) {
+                if (j == i) continue;
+                col += fabs(A_(j, i));
+                row += fabs(A_(i, j));
+            }
+            if (col == 0.0 || row == 0.0) continue;
+            double total = col + row, f = 1.0;
+            double lo = row / 2.0, hi = row * 2.0;
+            while (col < lo) { f *= 2.0; col *= 4.0; }
+            while (col >= hi) { f /= 2.0; col /= 4.0; }
+            if ((col + row) / f < 0.95 * total) {
+                converged = 0;
+                double g = 1.0 / f;
+                for (int j = 0; j < n; j++) A_(i, j) *= g;
+                for (int j = 0; j < n; j++) A_(j, i) *= f;
+            }
+        }
+    }
+}
+
+/* Orthogonal reduction to upper Hessenberg form by Householder reflectors. */
+static void hessenberg(int n, double *a)
+{
+    double v[MG_NMAX];
+    for (int k = 0; k < n - 2; k++) {
+        double scale = 0.0;
+        for (int i = k + 1; i < n; i++) scale += fabs(A_(i, k));
+        if (scale == 0.0) continue;
+        double norm2 = 0.0;
+        for (int i = k + 1; i < n; i++) {
+            v[i] = A_(i, k) / scale;
+            norm2 += v[i] * v[i];
+        }
+        double alpha = copysign(sqrt(norm2), v[k + 1]);
+        v[k + 1] += alpha;                      /* v = x + sign(x0)|x| e1 */
+        double beta = alpha * v[k + 1];         /* v'v / 2 */
+        if (beta == 0.0) continue;
+        double inv_beta = 1.0 / beta;
+        for (int j = k + 1; j < n; j++) {       /* left: rows k+1.., cols k+1.. */
+            double s = 0.0;
+            for (int i = k + 1; i < n; i++) s += v[i] * A_(i, j);
+            s *= inv_beta;
+            for (int i = k + 1; i < n; i++) A_(i, j) -= s * v[i];
+        }
+        for (int i = 0; i < n; i++) {           /* right: all rows, cols k+1.. */
+            double s = 0.0;
+            for (int j = k + 1; j < n; j++) s += A_(i, j) * v[j];
+            s *= inv_beta;
+            for (int j = k + 1; j < n; j++) A_(i, j) -= s * v[j];
+        }
+        A_(k + 1, k) = -alpha * scale;
+        for (int i = k + 2; i < n; i++) A_(i, k) = 0.0;
+    }
+}
+
+/* Eigenvalues of the 2x2 block [[p, q], [r, s]]. */
+static void eig2(double p, double q, double r, double s, double *wr, double *wi)
+{
+    double half = 0.5 * (p - s);
+    double disc = half * half + q * r;
+    if (disc >= 0.0) {
+        double z = half + copysign(sqrt(disc), half);
+        wr[0] = s + z;
+        wr[1] = (z != 0.0) ? s - (q * r) / z : s + z;
+        wi[0] = wi[1] = 0.0;
+    } else {
+        double mid = s + half, im = sqrt(-disc);
+        wr[0] = wr[1] = mid;
+        wi[0] = im;
+        wi[1] = -im;
+    }
+}
+
+/* Francis double-shift QR on an upper Hessenberg matrix, eigenvalues only:
+ * each sweep touches only the active, unreduced window [lo, hi]. */
+static int hqr(int n, double *a, double *wr, double *wi)
+{
+    double norm = 0.0;
+    for (int i = 0; i < n; i++)
+        for (int j = (i > 0 ? i - 1 : 0); j < n; j++) norm += fabs(A_(i, j));
+    if (!isfinite(norm)) return -1;
+    int hi = n - 1, iterations = 0;
+    while (hi >= 0) {
+        int lo;
+        for (lo = hi; lo > 0; lo--) {
+            double s = fabs(A_(lo - 1, lo - 1)) + fabs(A_(lo, lo));
+            if (s == 0.0) s = norm;
+            if (fabs(A_(lo, lo - 1)) <= DBL_EPSILON * s) {
+                A_(lo, lo - 1) = 0.0;
+                break;
+            }
+        }
+        if (lo == hi) {
+            wr[hi] = A_(hi, hi);
+            wi[hi] = 0.0;
+            hi -= 1;
+            iterations = 0;
+            continue;
+        }
+        if (lo == hi - 1) {
+            eig2(A_(hi - 1, hi - 1), A_(hi - 1, hi), A_(hi, hi - 1), A_(hi, hi), wr + hi - 1, wi + hi - 1);
+            hi -= 2;
+            iterations = 0;
+            continue;
+        }
+        if (iterations >= 60) return -1;
+        /* shifts: eigenvalues of the trailing 2x2 (sum, product); ad hoc
+         * exceptional shifts break rare cycles */
+        double x = A_(hi, hi), y = A_(hi - 1, hi - 1), w = A_(hi, hi - 1) * A_(hi - 1, hi);
+        if (iterations > 0 && iterations % 10 == 0) {
+            double e = fabs(A_(hi, hi - 1)) + fabs(A_(hi - 1, hi - 2));
+            x = y = A_(hi, hi) + 0.75 * e;
+            w = -0.4375 * e * e;
+        }
+        iterations++;
+        double sum = x + y, prod = x * y - w;
+        /* first column of (H - s1 I)(H - s2 I) restricted to the window */
+        double h00 = A_(lo, lo), h10 = A_(lo + 1, lo);
+        double c0 = h00 * h00 + A_(lo, lo + 1) * h10 - sum * h00 + prod;
+        double c1 = h10 * (h00 + A_(lo + 1, lo + 1) - sum);
+        double c2 = h10 * A_(lo + 2, lo + 1);
+        for (int k = lo; k < hi; k++) {
+            int size = (k < hi - 1) ? 3 : 2;
+            if (k > lo) {
+                c0 = A_(k, k - 1);
+                c1 = A_(k + 1, k - 1);
+                c2 = (size == 3) ? A_(k + 2, k - 1) : 0.0;
+            }
+            double scale = fabs(c0) + fabs(c1) + fabs(c2);
+            if (scale == 0.0) continue;
+            c0 /= scale; c1 /= scale; c2 /= scale;
+            double alpha = copysign(sqrt(c0 * c0 + c1 * c1 + c2 * c2), c0);
+            double v0 = c0 + alpha, v1 = c1, v2 = c2;
+            if (k > lo) {
+                A_(k, k - 1) = -alpha * scale;
+                A_(k + 1, k - 1) = 0.0;
+                if (size == 3) A_(k + 2, k - 1) = 0.0;
+            }
+            /* H = I - t u u' with u = (1, v1/v0, v2/v0), t = v0^2 / beta */
+            double t = v0 / alpha, u1 = v1 / v0, u2 = v2 / v0;
+            if (size == 3) {
+                for (int j = k; j <= hi; j++) {
+                    double s = t * (A_(k, j) + u1 * A_(k + 1, j) + u2 * A_(k + 2, j));
+                    A_(k, j) -= s;
+                    A_(k + 1, j) -= s * u1;
+                    A_(k + 2, j) -= s * u2;
+                }
+                int last = (k + 3 < hi) ? k + 3 : hi;
+                for (int i = lo; i <= last; i++) {
+                    double s = t * (A_(i, k) + u1 * A_(i, k + 1) + u2 * A_(i, k + 2));
+                    A_(i, k) -= s;
+                    A_(i, k + 1) -= s * u1;
+                    A_(i, k + 2) -= s * u2;
+                }
+            } else {
+                for (int j = k; j <= hi; j++) {
+                    double s = t * (A_(k, j) + u1 * A_(k + 1, j));
+                    A_(k, j) -= s;
+                    A_(k + 1, j) -= s * u1;
+                }
+                for (int i = lo; i <= hi; i++) {
+                    double s = t * (A_(i, k) + u1 * A_(i, k + 1));
+                    A_(i, k) -= s;
+                    A_(i, k + 1) -= s * u1;
+                }
+            }
+        }
+    }
+    return 0;
+}
+
+static void sort_desc(int n, double *wr, double *wi)
+{
+    for (int i = 1; i < n; i++) {
+        double r = wr[i], m = wi[i];
+        int j = i - 1;
+        while (j >= 0 && (wr[j] < r || (wr[j] == r && wi[j] < m))) {
+            wr[j + 1] = wr[j];
+            wi[j + 1] = wi[j];
+            j--;
+        }
+        wr[j + 1] = r;
+        wi[j + 1] = m;
+    }
+}
+
+int mg_eigvals(int n, double *a, double *wr, double *wi)
+{
+    if (n < 1 || n > MG_NMAX) return -1;
+    balance(n, a);
+    hessenberg(n, a);
+    if (hqr(n, a, wr, wi) != 0) {
+        for (int i = 0; i < n; i++) wr[i] = wi[i] = NAN;
+        return -1;
+    }
+    sort_desc(n, wr, wi);
+    return 0;
+}
+
+double mg_max_real(int n, double *a)
+{
+    double wr[MG_NMAX], wi[MG_NMAX];
+    if (mg_eigvals(n, a, wr, wi) != 0) return NAN;
+    return wr[0];
+}
+
+int mg_hurwitz_stable(int n, const double *c)
+{
+    double row0[MG_NMAX + 2], row1[MG_NMAX + 2];
+    for (int i = 0; i <= n; i++)
+        if (isnan(c[i])) return -1;
+    double sgn = c[0] > 0.0 ? 1.0 : -1.0;
+    if (c[0] == 0.0) return 0;
+    /* Lienard-Chipart: all coefficients of one sign is necessary */
+    for (int i = 1; i <= n; i++)
+        if (!(sgn * c[i] > 0.0)) return 0;
+    /* Routh array, two rows at a time; first column must stay positive */
+    int w = n / 2 + 1;
+    for (int j = 0; j < w + 1; j++) {
+        row0[j] = (2 * j <= n) ? sgn * c[2 * j] : 0.0;
+        row1[j] = (2 * j + 1 <= n) ? sgn * c[2 * j + 1] : 0.0;
+    }
+    for (int k = 2; k <= n; k++) {
+        double pivot = row1[0];
+        if (!(pivot > 0.0)) return 0;
+        double next[MG_NMAX + 2];
+        for (int j = 0; j < w; j++) next[j] = row0[j + 1] - row0[0] * row1[j + 1] / pivot;
+        next[w] = 0.0;
+        memcpy(row0, row1, sizeof(double) * (w + 1));
+        memcpy(row1, next, sizeof(double) * (w + 1));
+    }
+    return row1[0] > 0.0 ? 1 : 0;
+}
+
+int mg_poly_roots(int n, const double *c, double *wr, double *wi)
+{
+    double complex z[MG_NMAX];
+    double b[MG_NMAX + 1];
+    for (int i = 0; i <= n; i++) b[i] = c[i] / c[0];
+    /* start on a circle of radius max|b_i|^(1/i), slightly rotated */
+    double radius = 0.0;
+    for (int i = 1; i <= n; i++) {
+        double r = pow(fabs(b[i]), 1.0 / i);
+        if (r > radius) radius = r;
+    }
+    if (radius == 0.0) radius = 1.0;
+    for (int k = 0; k < n; k++) z[k] = radius * cexp(I * (2.0 * M_PI * k / n + 0.4));
+    int it;
+    for (it = 1; it <= 100; it++) {
+        double change = 0.0;
+        for (int k = 0; k < n; k++) {
+            double complex p = 1.0, dp = 0.0;
+            for (int i = 1; i <= n; i++) {
+                dp = dp * z[k] + p;
+                p = p * z[k] + b[i];
+            }
+            if (p == 0.0) continue;
+            double complex ratio = p / dp, repulsion = 0.0;
+            for (int j = 0; j < n; j++)
+                if (j != k) repulsion += 1.0 / (z[k] - z[j]);
+            double complex step = ratio / (1.0 - ratio * repulsion);
+            z[k] -= step;
+            double rel = cabs(step) / (cabs(z[k]) + DBL_MIN);
+            if (rel > change) change = rel;
+        }
+        if (change < 4.0 * DBL_EPSILON) break;
+    }
+    for (int k = 0; k < n; k++) {          /* one Newton polish */
+        double complex p = 1.0, dp = 0.0;
+        for (int i = 1; i <= n; i++) {
+            dp = dp * z[k] + p;
+            p = p * z[k] + b[i];
+        }
+        if (dp != 0.0) z[k] -= p / dp;
+        wr[k] = creal(z[k]);
+        wi[k] = cimag(z[k]);
+    }
+    sort_desc(n, wr, wi);
+    return it > 100 ? -1 : it;
+}
+
+int mg_solve(int n, double *a, double *b)
+{
+    for (int k = 0; k < n; k++) {
+        int pivot = k;
+        for (int i = k + 1; i < n; i++)
+            if (fabs(A_(i, k)) > fabs(A_(pivot, k))) pivot = i;
+        if (!(fabs(A_(pivot, k)) > 0.0)) return -1;
+        if (pivot != k) {
+            for (int j = 0; j < n; j++) {
+                double t = A_(k, j);
+                A_(k, j) = A_(pivot, j);
+                A_(pivot, j) = t;
+            }
+            double t = b[k];
+            b[k] = b[pivot];
+            b[pivot] = t;
+        }
+        for (int i = k + 1; i < n; i++) {
+            double f = A_(i, k) / A_(k, k);
+            for (int j = k; j < n; j++) A_(i, j) -= f * A_(k, j);
+            b[i] -= f * b[k];
+        }
+    }
+    for (int k = n - 1; k >= 0; k--) {
+        double s = b[k];
+        for (int j = k + 1; j < n; j++) s -= A_(k, j) * b[j];
+        b[k] = s / A_(k, k);
+    }
+    return 0;
+}
+
+static int n_threads_requested = 0;
+
+void mg_set_threads(int n_threads) { n_threads_requested = n_threads; }
+
+int mg_get_threads(void)
+{
+#ifdef _OPENMP
+    return n_threads_requested > 0 ? n_threads_requested : omp_get_max_threads();
+#else
+    return 1;
+#endif
+}
+
+void mg_eigvals_batch(long n_mat, int n, const double *a, double *wr, double *wi)
+{
+    int nt = mg_get_threads();
+    (void)nt;
+#pragma omp parallel for schedule(static) num_threads(nt)
+    for (long k = 0; k < n_mat; k++) {
+        double work[MG_NMAX * MG_NMAX];
+        memcpy(work, a + k * n * n, sizeof(double) * n * n);
+        mg_eigvals(n, work, wr + k * n, wi + k * n);
+    }
+}
+
+void mg_max_real_batch(long n_mat, int n, const double *a, double *out)
+{
+    int nt = mg_get_threads();
+    (void)nt;
+#pragma omp parallel for schedule(static) num_threads(nt)
+    for (long k = 0; k < n_mat; k++) {
+        double work[MG_NMAX * MG_NMAX];
+        memcpy(work, a + k * n * n, sizeof(double) * n * n);
+        out[k] = mg_max_real(n, work);
+    }
+}
+
+void mg_hurwitz_batch(long n_poly, int n, const double *c, signed char *out)
+{
+    int nt = mg_get_threads();
+    (void)nt;
+#pragma omp parallel for schedule(static) num_threads(nt)
+    for (long k = 0; k < n_poly; k++) out[k] = (signed char)mg_hurwitz_stable(n, c + k * (n + 1));
+}
+
+void mg_poly_roots_batch(long n_poly, int n, const double *c, double *wr, double *wi)
+{
+    int nt = mg_get_threads();
+    (void)nt;
+#pragma omp parallel for schedule(static) num_threads(nt)
+    for (long k = 0; k < n_poly; k++) mg_poly_roots(n, c + k * (n + 1), wr + k * n, wi + k * n);
+}
