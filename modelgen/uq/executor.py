@@ -88,13 +88,13 @@ class DaskExecutor(Executor):
         self.workers = len(self._client.scheduler_info().get("workers", {}))
 
     def map(self, fn, items, progress=None):
-        from dask.distributed import as_completed
-
         futures = self._client.map(fn, list(items), pure=False)
-        if progress:
-            for _ in as_completed(futures):
+        out = []
+        for future in futures:  # in input order; later results are computed meanwhile
+            out.append(future.result())
+            if progress:
                 progress(1)
-        return self._client.gather(futures)
+        return out
 
     def describe(self):
         return {"kind": self.kind, "workers": self.workers, "scheduler": self.address}
