@@ -65,7 +65,7 @@ class FitOptions:
     alpha_inputs: float = 0.05
     trim: float = 0.0
     rcond: float = 1e-9
-    max_rel_se: float = 0.5
+    max_rel_se: float = 1.0
     refine: bool = False
     trace_points: int = 500
     tvr_tol: float = 1e-3

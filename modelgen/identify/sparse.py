@@ -4,9 +4,9 @@
 For a given threshold ``tau`` it runs STRidge (Rudy et al. 2017): solve a ridge problem on
 the active terms, drop terms whose *normalised* coefficient is below ``tau``, repeat until
 the support stops changing, then refit the support by plain least squares.
-Columns of ``Theta`` and the target are normalised to unit RMS first, so ``tau`` reads as
-"a term contributing less than ``tau`` times the RMS of the target is dropped", whatever the
-units of the columns.
+Columns of ``Theta`` are normalised by their standard deviation (a constant column by its
+level) and the target by its RMS, so ``tau`` reads as "a term whose variation contributes
+less than ``tau`` times the RMS of the target is dropped", whatever the units.
 
 The threshold itself is chosen by eq. (21) of the paper evaluated on *contiguous*
 hold-out blocks (random rows would leak: neighbouring samples of smoothed 100 Hz signals
@@ -89,8 +89,12 @@ class SparseRegression:
         n, k = Theta.shape
         if Y.shape[0] != n:
             raise ValueError(f"Theta has {n} rows but y has {Y.shape[0]}")
-        col = np.sqrt(np.mean(Theta**2, axis=0))
-        usable = col > 0
+        rms = np.sqrt(np.mean(Theta**2, axis=0))
+        std = np.std(Theta, axis=0)
+        usable = rms > 0
+        # a term's size is its variation (the constant term: its level), so that thresholds
+        # compare contributions, not offsets that the constant term can absorb
+        col = np.where(std > 1e-9 * rms, std, rms)
         col = np.where(usable, col, 1.0)
         X = Theta / col
         G = X.T @ X

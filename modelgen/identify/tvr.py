@@ -103,18 +103,16 @@ def _second_difference(u: np.ndarray, dt: float) -> np.ndarray:
 
 
 def _system(q: np.ndarray, n: int, scale: float) -> np.ndarray:
-    """Upper banded form (3, n) of ``I + scale * D2^T diag(q) D2`` with unit-stencil D2.
+    """Lower banded form (3, n) of ``I + scale * D2^T diag(q) D2`` with unit-stencil D2.
 
     ``q`` has n-2 entries (one per second-difference row); ``scale`` carries alpha/dt^4.
     """
     qp = np.zeros(n + 2)
     qp[2:n] = q
-    ab = np.empty((3, n))
-    ab[2] = 1.0 + scale * (qp[2:] + 4.0 * qp[1:-1] + qp[:-2])
-    ab[1, 1:] = -2.0 * scale * (qp[2:n + 1] + qp[1:n])
-    ab[1, 0] = 0.0
-    ab[0, 2:] = scale * q
-    ab[0, :2] = 0.0
+    ab = np.zeros((3, n))
+    ab[0] = 1.0 + scale * (qp[2:] + 4.0 * qp[1:-1] + qp[:-2])
+    ab[1, :-1] = -2.0 * scale * (qp[2:n + 1] + qp[1:n])
+    ab[2, :-2] = scale * q
     return ab
 
 
@@ -150,7 +148,7 @@ def smooth(
     n = f.size
     centre = float(np.mean(f))
     scale = float(np.std(f))
-    if not scale > 0.0:
+    if not scale > 1e-13 * max(abs(centre), np.finfo(float).tiny):  # constant up to rounding
         u = np.full(n, centre)
         w = np.zeros(n)
         info = TVRInfo(0, True, 0.0, 0.0, 0.0)
@@ -167,7 +165,7 @@ def smooth(
     for it in range(1, max_iter + 1):
         z = _second_difference(u, dt) * dt * dt  # unit-stencil second difference
         q = 1.0 / np.sqrt(z * z / dt**4 + eps)
-        u = solveh_banded(_system(q, n, stencil), g, check_finite=False)
+        u = solveh_banded(_system(q, n, stencil), g, lower=True, check_finite=False)
         w_new = _gradient(u, dt)
         norm = np.linalg.norm(w_new)
         change = np.linalg.norm(w_new - w) / norm if norm > 0 else 0.0

@@ -1,0 +1,74 @@
+"""Libraries from friction laws: terms, coefficient->parameter map (vs sympy), shifts."""
+
+import pickle
+
+import numpy as np
+import pytest
+import sympy
+
+import modelgen
+from modelgen.identify import library as L
+
+
+@pytest.fixture(scope="module")
+def law():
+    return modelgen.load_model("hoffmann_ostermeyer").symbolic.friction_law
+
+
+def test_known_structure_terms_of_ostermeyer(law):
+    lib = L.known_structure(law)
+    assert lib.states == ("mu", "T_p")
+    assert lib.parameters == ("alpha", "beta", "gamma", "delta", "epsilon", "T0")
+    assert sorted(lib.term_names(0)) == sorted(["mu", "T_p", "mu*F_n*v_r"])
+    assert sorted(lib.term_names(1)) == sorted(["1", "T_p", "F_n*v_r"])
+
+
+def test_coefficient_map_inverts_the_law_symbolically(law):
+    lib = L.known_structure(law)
+    syms = {p.name: p for p in law.params}
+    coef_of = {}
+    for j, rate in enumerate(lib.rates):
+        for k, c in enumerate(rate.coefficients):
+            coef_of[sympy.Symbol(lib.coefficient_symbol(j, k))] = sympy.sympify(c, locals=syms)
+    for name in lib.parameters:
+        expr = sympy.sympify(lib.parameter_map[name]).xreplace(coef_of)
+        assert sympy.simplify(expr - syms[name]) == 0
+    # and the coefficients are those of the expanded rates (|F_n v_r| = F_n v_r when sliding)
+    a, b, g, d, e, T0 = law.params
+    expected = [{"mu": -a * b, "T_p": a * g, "mu*F_n*v_r": -a},
+                {"1": d * T0, "T_p": -d, "F_n*v_r": d * e}]
+    for j in range(2):
+        for name, c in zip(lib.term_names(j), lib.rates[j].coefficients):
+            assert sympy.simplify(sympy.sympify(c, locals=syms) - expected[j][name]) == 0
+
+
+def test_numeric_round_trip_and_pickle(law):
+    lib = pickle.loads(pickle.dumps(L.known_structure(law)))
+    p = dict(alpha=1.2e-4, beta=2900.0, gamma=10.1, delta=0.07, epsilon=0.041, T0=111.0)
+    val = {"mu": -p["alpha"] * p["beta"], "T_p": p["alpha"] * p["gamma"], "mu*F_n*v_r": -p["alpha"]}
+    valT = {"1": p["delta"] * p["T0"], "T_p": -p["delta"], "F_n*v_r": p["delta"] * p["epsilon"]}
+    coefs = [np.array([val[n] for n in lib.term_names(0)]), np.array([valT[n] for n in lib.term_names(1)])]
+    got = lib.to_parameters(coefs)
+    np.testing.assert_allclose(got, [p[k] for k in lib.parameters], rtol=1e-12)
+    batch = lib.to_parameters([np.tile(coefs[0], (4, 1)), np.tile(coefs[1], (4, 1))])
+    assert batch.shape == (4, 6)
+
+
+def test_polynomial_library_sizes():
+    assert L.polynomial(degree=2).rates[0].size == 10
+    assert L.polynomial(degree=3).rates[0].size == 20
+    assert L.polynomial(degree=2).term_names(0)[0] == "1"
+
+
+def test_shift_expansion_is_exact():
+    lib = L.polynomial(degree=3)
+    rng = np.random.default_rng(0)
+    vals = {"mu": rng.uniform(0.3, 0.5, 50), "T_p": rng.uniform(80, 120, 50), "r": rng.uniform(200, 900, 50)}
+    d = np.array([[0.013, -2.5], [-0.02, 4.0]])
+    exps = lib.rates[0].exponents
+    basis, terms = L.shift_expansion(exps, 2)
+    Psi = L.monomials(vals, lib.variables, basis)
+    C = L.shift_matrix(terms, len(basis), d)
+    for k in range(2):
+        shifted = dict(vals, mu=vals["mu"] + d[k, 0], T_p=vals["T_p"] + d[k, 1])
+        np.testing.assert_allclose(Psi @ C[k], lib.evaluate(shifted, 0), rtol=1e-10)
