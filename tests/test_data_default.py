@@ -32,7 +32,7 @@ def test_default_arguments_are_the_papers():
 def test_info_plot(tmp_path, capsys):
     path = tmp_path / "p.parquet"
     synth.synthesize(path, n_applications=10, seed=1, duration=10.0)
-    mu = open_procedure(path)
+    proc = open_procedure(path)
     png = tmp_path / "fig" / "overview.png"
     assert main(["data", "info", str(path), "--plot", str(png)]) == 0
     assert f"plot          {png}" in capsys.readouterr().out
@@ -41,7 +41,7 @@ def test_info_plot(tmp_path, capsys):
     width, height = int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
     assert (width, height) == (1100, 825)
     assert not list(png.parent.glob(".*tmp*"))
-    assert len(mu) == 10
+    assert len(proc) == 10
 
 
 def test_info_json(tmp_path, capsys):

@@ -32,7 +32,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import dataclass, asdict
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -312,7 +312,7 @@ def _chunks(n_apps: int, n_samples: int, rows_per_group: int = 1 << 18):
         yield slice(lo, min(lo + step, n_apps))
 
 
-def _write_measured(proc: Procedure, path: Path, meta: dict) -> None:
+def _write_measured(proc: Procedure, path: Path, meta: dict, suffix: str) -> None:
     import pyarrow as pa
 
     n_apps, n_samples = proc.time.shape
@@ -323,7 +323,6 @@ def _write_measured(proc: Procedure, path: Path, meta: dict) -> None:
         cols = [np.ascontiguousarray(proc.measured[c][sl]).ravel() for c in COLUMNS]
         return pa.Table.from_arrays([pa.array(a) for a in cols], schema=schema)
 
-    suffix = path.suffix.lower()
     if suffix in (".parquet", ".pq"):
         import pyarrow.parquet as pq
 
@@ -375,7 +374,8 @@ def synthesize(path, n_applications: int = 461, seed: int = 0, duration: float =
     the noise-free signals (``mu`` incl. the patch process, ``mu_law`` from the law
     alone, ``temperature``, ``normal_force``, ``velocity``, ``patch`` = relative
     modulation) and, repeated on every row of an application, its true parameters
-    (tribometer units) and set values. Returns the ground-truth path.
+    (tribometer units) and set values. Returns the ground-truth path. Both files are
+    written to temporary names and moved into place, never left half-written.
     Deterministic for a seed; the same seed with ``model_error=False`` keeps the same
     parameters and noise, only without the patch process.
     """
@@ -386,12 +386,20 @@ def synthesize(path, n_applications: int = 461, seed: int = 0, duration: float =
     proc = generate(n_applications, seed, duration, rate, model_error)
     meta = _metadata(proc, seed, duration, rate)
     truth = truth_path(path)
+    tag = f".tmp-{os.getpid()}"
+    tmp, tmp_truth = path.with_name(path.name + tag), truth.with_name(truth.name + tag)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        _write_measured(proc, path, meta)
-        _write_truth(proc, truth, meta)
+        _write_measured(proc, tmp, meta, path.suffix.lower())
+        _write_truth(proc, tmp_truth, meta)
+        os.replace(tmp_truth, truth)   # truth first: a measured file implies its truth
+        os.replace(tmp, path)
     except OSError as exc:
         raise UserError(f"cannot write: {exc.strerror or exc}", source=str(path)) from None
+    finally:
+        for leftover in (tmp, tmp_truth):
+            if leftover.exists():
+                leftover.unlink()
     return truth
 
 
@@ -425,8 +433,9 @@ def default_procedure() -> Path:
     """The built-in synthetic procedure (461 applications, seed 0), generated once.
 
     Lives in ``paths.cache_dir()/data/``, named by a hash of the generator version and
-    arguments; written to temporary names and moved into place atomically (the ground
-    truth first), so a concurrent or interrupted run never sees a half-written file.
+    arguments. :func:`synthesize` writes to temporary names and moves the files into
+    place (the ground truth first), so a concurrent or interrupted run never sees a
+    half-written file.
     """
     import hashlib
 
@@ -437,16 +446,6 @@ def default_procedure() -> Path:
     folder = paths.cache_dir() / "data"
     folder.mkdir(parents=True, exist_ok=True)
     final = folder / f"synthetic-{key}.parquet"
-    if final.is_file() and truth_path(final).is_file():
-        return final
-    tmp = folder / f".tmp-{os.getpid()}-{key}.parquet"
-    tmp_truth = truth_path(tmp)
-    try:
-        synthesize(tmp, **DEFAULT_ARGS)
-        os.replace(tmp_truth, truth_path(final))
-        os.replace(tmp, final)
-    finally:
-        for leftover in (tmp, tmp_truth):
-            if leftover.exists():
-                leftover.unlink()
+    if not (final.is_file() and truth_path(final).is_file()):
+        synthesize(final, **DEFAULT_ARGS)
     return final
