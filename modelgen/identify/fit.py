@@ -124,6 +124,7 @@ class _RefitStats:
     expansions: list     # per rate: shift_expansion terms
     n_basis: list
     blocked: tuple       # parameter indices set to NaN (not identifiable)
+    rcond: float         # degeneracy threshold of the fit (singular values, normalised)
 
 
 @dataclass
@@ -183,7 +184,8 @@ class ApplicationFit:
             scale = np.sqrt(np.einsum("kii->ki", A))
             scale = np.where(scale > 0, scale, 1.0)
             An = A / scale[:, :, None] / scale[:, None, :]
-            xi = np.linalg.solve(An, (rhs / scale)[..., None])[..., 0] / scale
+            inv = np.linalg.pinv(An, rcond=max(stats.rcond**2, 1e-15), hermitian=True)
+            xi = np.einsum("kij,kj->ki", inv, rhs / scale) / scale
             coefs.append(xi)
         out = lib.to_parameters(coefs)
         if stats.blocked:
@@ -237,8 +239,8 @@ def _regress(lib: _library.Library, j: int, values: dict, target: np.ndarray, ro
     dof = max(y.size - Theta.shape[1], 1)
     tau = _correlation_time(resid)
     sigma2 = float(resid @ resid) / dof * tau
-    with np.errstate(divide="ignore"):
-        cov = sigma2 * (Vt.T * np.where(good, 1.0 / np.where(good, s, 1.0) ** 2, np.inf)) @ Vt
+    V = Vt[good]
+    cov = sigma2 * (V.T / s[good] ** 2) @ V
     cov = cov / norms[:, None] / norms[None, :]
     ss = float(np.sum((y - y.mean()) ** 2))
     diag = {
@@ -397,12 +399,12 @@ def fit_application(app, law, options=None) -> ApplicationFit:
             trace = {"time": time[idx], "mu": values[state_names[i_mu]][idx], "mu_sim": simulated[i_mu][idx]}
             if i_T is not None:
                 trace.update(T=values[state_names[i_T]][idx], T_sim=simulated[i_T][idx])
-    stats = _refit_stats(lib, values, derivs, rows, tuple(blocked))
+    stats = _refit_stats(lib, values, derivs, rows, tuple(blocked), opts.rcond)
     return ApplicationFit(app_id, prepared.name, status, reason, params, diagnostics, mu_band, T_band,
                           coulomb, trace, lib, stats)
 
 
-def _refit_stats(lib, values, derivs, rows, blocked) -> _RefitStats:
+def _refit_stats(lib, values, derivs, rows, blocked, rcond) -> _RefitStats:
     grams, moments, expansions, nbs = [], [], [], []
     for j, state in enumerate(lib.states):
         basis, terms = _library.shift_expansion(lib.rates[j].exponents, len(lib.states))
@@ -412,7 +414,7 @@ def _refit_stats(lib, values, derivs, rows, blocked) -> _RefitStats:
         moments.append(Psi.T @ y)
         expansions.append(terms)
         nbs.append(len(basis))
-    return _RefitStats(grams, moments, expansions, nbs, blocked)
+    return _RefitStats(grams, moments, expansions, nbs, blocked, rcond)
 
 
 def _output_error(prepared: PreparedLaw, p0, x0, inputs, dt, values):

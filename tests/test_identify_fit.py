@@ -1,0 +1,176 @@
+"""Per-application fits on the synthetic procedure: accuracy vs ground truth, refits, flags."""
+
+import pickle
+
+import numpy as np
+import pytest
+
+import modelgen
+from modelgen.data import Application
+from modelgen.data import synth
+from modelgen.identify.bands import LawSimulator, simulator
+from modelgen.identify.fit import ApplicationFit, fit_application, fit_procedure, prepare
+
+NAMES = ("alpha", "beta", "gamma", "delta", "epsilon", "T0")
+
+
+@pytest.fixture(scope="module")
+def law():
+    return modelgen.load_model("hoffmann_ostermeyer").symbolic.friction_law
+
+
+@pytest.fixture(scope="module")
+def coulomb():
+    return modelgen.load_model("hoffmann_coulomb").symbolic.friction_law
+
+
+@pytest.fixture(scope="module")
+def prepared(law):
+    return prepare(law)
+
+
+def applications(proc, shift=(0.0, 0.0)):
+    m = proc.measured
+    return [Application(id=i + 1, time=proc.time[i], mu=m["mu"][i] + shift[0],
+                        temperature=m["temperature"][i] + shift[1], normal_force=m["normal_force"][i],
+                        velocity=m["velocity"][i], rate_hz=100.0)
+            for i in range(proc.time.shape[0])]
+
+
+def relative_errors(fits, proc):
+    return np.array([[f.params[k] / proc.params[k][i] - 1.0 for k in NAMES] for i, f in enumerate(fits)])
+
+
+@pytest.fixture(scope="module")
+def clean(prepared):
+    proc = synth.generate(40, seed=3, model_error_on=False)
+    return proc, [fit_application(a, prepared) for a in applications(proc)]
+
+
+def test_recovers_true_parameters_without_model_error(clean):
+    proc, fits = clean
+    err = np.abs(relative_errors(fits, proc))
+    ok = [f.status == "ok" for f in fits]
+    assert np.mean(ok) >= 0.8                       # measured 0.9 (the rest flagged, not guessed)
+    median = np.nanmedian(err, axis=0)
+    # bar: 10 % for each parameter; measured ~0.01-0.02
+    assert np.all(median <= 0.05), dict(zip(NAMES, median))
+    for f in fits:
+        assert f.status in ("ok", "non-identifiable")
+        if f.status == "ok":
+            assert np.isfinite(f.mu_band).all() and f.mu_band[0] < 0 < f.mu_band[1]
+            assert f.T_band[0] < 0 < f.T_band[1]
+            assert f.diagnostics["rmse_sim_mu"] < 0.01
+        else:
+            assert "not" in f.reason and any(np.isnan(v) for v in f.params.values())
+
+
+def test_model_error_inflates_friction_parameters_only(prepared):
+    proc = synth.generate(30, seed=4, model_error_on=True)
+    fits = [fit_application(a, prepared) for a in applications(proc)]
+    median = np.nanmedian(np.abs(relative_errors(fits, proc)), axis=0)
+    assert np.all(median[3:] <= 0.05)               # thermal law untouched: measured ~0.01-0.02
+    assert np.all(median[:3] <= 0.3)                # measured ~0.05-0.1 (patch process in mu)
+    bands = np.array([f.mu_band for f in fits if f.status == "ok"])
+    assert np.median(bands[:, 1] - bands[:, 0]) > 0.004
+
+
+def test_refit_is_the_fit_of_shifted_data(prepared):
+    proc = synth.generate(2, seed=5, model_error_on=True)
+    app = applications(proc)[1]
+    fit = fit_application(app, prepared)
+    assert fit.status == "ok"
+    np.testing.assert_allclose(fit.refit(np.zeros((1, 2)))[0], [fit.params[k] for k in NAMES], rtol=1e-8)
+    shifts = np.array([[0.01, -3.0], [-0.02, 5.0]])
+    got = fit.refit(shifts)
+    for k, d in enumerate(shifts):
+        direct = fit_application(applications(proc, shift=d)[1], prepared)
+        np.testing.assert_allclose(got[k], [direct.params[n] for n in NAMES], rtol=1e-6)
+    corners = fit.corners()
+    assert corners.shape == (4, 2) and fit.refit(corners).shape == (4, 6)
+    # a higher temperature envelope moves the base temperature up by the same amount
+    np.testing.assert_allclose(got[1, 5] - got[0, 5], 8.0, rtol=0.05)
+
+
+def test_flat_application_is_flagged_not_invented(prepared):
+    n = 3000
+    t = np.arange(n) * 0.01
+    rng = np.random.default_rng(0)
+    noisy = Application(id=7, time=t, mu=0.4 + 0.002 * rng.standard_normal(n),
+                        temperature=100 + 0.3 * rng.standard_normal(n),
+                        normal_force=300 * (1 + 0.003 * rng.standard_normal(n)),
+                        velocity=2.0 * (1 + 0.002 * rng.standard_normal(n)), rate_hz=100.0)
+    exact = Application(id=8, time=t, mu=np.full(n, 0.4), temperature=np.full(n, 100.0),
+                        normal_force=np.full(n, 300.0), velocity=np.full(n, 2.0), rate_hz=100.0)
+    for app in (noisy, exact):
+        fit = fit_application(app, prepared)
+        assert fit.status == "non-identifiable"
+        assert np.isnan(fit.params["epsilon"]) and np.isnan(fit.params["T0"])
+        assert "epsilon" in fit.reason and "T0" in fit.reason
+        assert np.all(np.isnan(fit.refit(np.zeros((2, 2)))[:, [4, 5]]))
+    assert "collinear" in fit.reason
+
+
+def test_coulomb_uses_the_smoothed_coefficient(coulomb):
+    proc = synth.generate(1, seed=1)
+    app = applications(proc)[0]
+    fit = fit_application(app, coulomb)
+    c = fit.coulomb
+    assert fit.params["mu"] == c["mu_mean"]
+    assert c["mu_min"] < c["mu_mean"] < c["mu_max"]
+    # the smoothed extremes are inside the raw ones (sensor noise removed)
+    assert app.mu.min() < c["mu_min"] and c["mu_max"] < app.mu.max()
+    np.testing.assert_allclose(fit.mu_band, (c["mu_min"] - c["mu_mean"], c["mu_max"] - c["mu_mean"]))
+    np.testing.assert_allclose(fit.refit([[0.01, 0.0], [-0.02, 3.0]])[:, 0], c["mu_mean"] + np.array([0.01, -0.02]))
+
+
+def test_failed_application_is_kept_with_its_reason(prepared):
+    app = Application(id=3, time=np.arange(10.0), mu=np.zeros(10), temperature=np.zeros(10),
+                      normal_force=np.zeros(10), velocity=np.zeros(10), rate_hz=1.0,
+                      status="failed", reason="time not monotonic at row 12")
+    fit = fit_application(app, prepared)
+    assert fit.status == "failed" and fit.reason == "time not monotonic at row 12"
+    assert all(np.isnan(v) for v in fit.params.values())
+
+
+def test_fits_pickle_and_map_over_an_executor(prepared, law):
+    from modelgen.uq.executor import Executor
+
+    proc = synth.generate(3, seed=2)
+
+    class P:
+        def applications(self):
+            return iter(applications(proc))
+
+    seq = fit_procedure(P(), law)
+    mapped = fit_procedure(P(), prepared, executor=Executor())
+    assert [f.params for f in seq] == [f.params for f in mapped]
+    back = pickle.loads(pickle.dumps(seq[0]))
+    assert isinstance(back, ApplicationFit)
+    np.testing.assert_array_equal(back.refit(back.corners()), seq[0].refit(seq[0].corners()))
+    assert set(back.trace) == {"time", "mu", "mu_sim", "T", "T_sim"} and back.trace["time"].size == 500
+
+
+def test_exact_discretisation_matches_fine_rk4(law):
+    sim = simulator(law)
+    rk4 = LawSimulator(**{**{k: getattr(sim, k) for k in ("name", "states", "inputs", "params", "symbols", "rates")},
+                          "A": None, "b": None})
+    dt = 0.01
+    t = np.arange(0, 30, dt)
+    Fn = 300 * (0.2 + 0.8 * np.clip(t / 3, 0, 1))
+    v = np.full_like(t, 2.0)
+    p = np.array([1e-4, 3000.0, 10.7, 0.08, 0.04, 110.0])
+    fast = sim.simulate(p, [0.35, 90.0], np.array([Fn, v]), dt, backend="numpy")
+    fine_t = np.arange(0, t[-1] + 1e-9, dt / 10)
+    fine = rk4.simulate(p, [0.35, 90.0], np.array([np.interp(fine_t, t, Fn), np.full_like(fine_t, 2.0)]),
+                        dt / 10, backend="numpy")[:, ::10]
+    np.testing.assert_allclose(fast, fine, rtol=2e-6)
+
+
+def test_output_error_refinement_never_worsens_the_simulation(prepared):
+    proc = synth.generate(2, seed=6, model_error_on=True)
+    app = applications(proc)[1]
+    base = fit_application(app, prepared)
+    refined = fit_application(app, prepared, {"refine": True})
+    assert refined.diagnostics["output_error_cost"] <= refined.diagnostics["equation_error_cost"]
+    assert refined.diagnostics["rmse_sim_mu"] <= base.diagnostics["rmse_sim_mu"] * (1 + 1e-9)
