@@ -90,6 +90,8 @@ class SymbolicModel:
     equilibrium_notes: list = field(default_factory=list)
     # closed form as ordered steps (eq. symbol, expr in params and earlier eq. symbols)
     equilibrium_chain: list = field(default_factory=list)
+    # (eq. symbol, coefficients highest power first) of the polynomial the chain starts from
+    equilibrium_polynomial: tuple | None = None
     parameter_defaults: dict = field(default_factory=dict)  # Symbol -> default value
 
     @property
@@ -207,7 +209,7 @@ def derive(spec: ModelSpec) -> SymbolicModel:
         expr = expr.subs({sym: contact[name] for name, sym in zip(law.inputs, inputs)})
         conditions.append((cond.reason, _tidy(expr.subs(at_rest).subs(to_eq))))
 
-    solution, chain, notes, extra = _solve_equilibrium(equations, list(mad), defaults, conditions, to_eq, spec, coords,
+    solution, chain, notes, extra, polynomial = _solve_equilibrium(equations, list(mad), defaults, conditions, to_eq, spec, coords,
                                                  _contact_coords(contact, coords, velocities))
     residual = sp.Matrix(equations).subs(to_eq)
     if solution is not None:
@@ -250,7 +252,8 @@ def derive(spec: ModelSpec) -> SymbolicModel:
         contact=contact, definitions=definitions,
         equations={"masses": masses, "forces": forces, "residuals": residuals, "coefficient": coefficient,
                    "rates": rates},
-        equilibrium_notes=notes, equilibrium_chain=chain, parameter_defaults=defaults,
+        equilibrium_notes=notes, equilibrium_chain=chain, equilibrium_polynomial=polynomial,
+        parameter_defaults=defaults,
     )
 
 
@@ -338,6 +341,8 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
         pending = [sp.numer(sp.together(e.subs(unknown, value))) for k, e in enumerate(pending) if k != index]
         pending = [e for e in pending if _tidy(e) != 0]
     roots: list = [None]
+    if not remaining and not pending:
+        notes.append("every unknown follows by eliminating linear equations: the steady state is unique")
     if remaining or pending:
         roots = []
         if len(remaining) == 1 and len(pending) == 1:
@@ -348,11 +353,12 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
                 degrees = [sp.Poly(f, u).degree() for f in factors]
                 if factors and max(degrees) <= 2:
                     roots = [(u, root) for f in factors for root in sp.solve(f, u)]
+                    owners = [f for f in factors for _ in sp.solve(f, u)]
                     notes.append(f"the steady state reduces to a polynomial of degree {max(degrees)} in "
                                  f"{to_eq.get(u, u)}; the other unknowns follow from it")
     if not roots:
         notes.append("no closed form: the steady state is found by Newton iteration on the residual")
-        return None, None, notes, []
+        return None, None, notes, [], None
 
     solutions, chains = [], []
     for root in roots:
@@ -367,7 +373,11 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
         notes.append(why)
     chosen = solutions[index]
     extra = [("no real steady state (discriminant < 0)", sp.factor(arg)) for arg in _sqrt_args(chosen)]
-    return chosen, chains[index], notes, extra
+    polynomial = None
+    if roots[index] is not None:
+        u = roots[index][0]
+        polynomial = (to_eq[u], [_tidy(c.subs(to_eq)) for c in sp.Poly(owners[index], u).all_coeffs()])
+    return chosen, chains[index], notes, extra, polynomial
 
 
 def _linear_pick(pending, remaining, avoid):

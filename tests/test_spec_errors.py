@@ -1,0 +1,160 @@
+"""Model files: unsafe or inconsistent input is refused with one line naming file, key and token."""
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+import modelgen
+from modelgen import paths
+from modelgen.errors import ModelFileError, UserError
+from modelgen.expressions import parse
+
+
+@pytest.fixture
+def files(tmp_path):
+    """A copy of the shipped Ostermeyer model in a tmp dir; edit(name, old, new) patches a file."""
+    for name in ("hoffmann.toml", "ostermeyer.toml", "coulomb.toml", "hoffmann_ostermeyer.toml"):
+        shutil.copy(paths.models_dir() / name, tmp_path / name)
+
+    def edit(name, old, new):
+        path = tmp_path / name
+        text = path.read_text()
+        assert old in text, old
+        path.write_text(text.replace(old, new, 1))
+        return tmp_path / "hoffmann_ostermeyer.toml"
+
+    edit.dir = tmp_path
+    return edit
+
+
+def load_error(path) -> str:
+    with pytest.raises(ModelFileError) as info:
+        modelgen.load_model(path)
+    message = str(info.value)
+    assert "\n" not in message
+    return message
+
+
+def test_import_in_an_expression_is_refused_and_nothing_runs(files, tmp_path):
+    sentinel = tmp_path / "sentinel"
+    code = f"__import__('os').system('touch {sentinel}')"
+    model = files("hoffmann.toml", 'force = "-(c2*dot(x2) + K21*x1 + K22*x2) - m*g"', f'force = "{code}"')
+    message = load_error(model)
+    assert "hoffmann.toml" in message and "coordinates.x2.force" in message
+    assert "__import__('os').system" in message
+    assert not sentinel.exists()
+
+
+@pytest.mark.parametrize(
+    "expression,token",
+    [
+        ("k1.__class__", "attribute access"),
+        ("__builtins__", "dunder name '__builtins__'"),
+        ("k1[0]", "subscript"),
+        ("(lambda: 1)()", "call of lambda"),
+        ("eval('1')", "unknown function 'eval'"),
+        ("open('x')", "unknown function 'open'"),
+        ("'text'", "literal of type str"),
+        ("k1 if k2 else k", "conditional expression"),
+        ("k1 ^ 2", "use ** for powers"),
+        ("[k1 for k1 in k2]", "comprehension"),
+        ("k1 > k2", "comparison"),
+        ("exp", "function 'exp' used without a call"),
+        ("dot(k1)", "dot(k1) of something that is not a declared coordinate"),
+        ("tanh(k1, k2)", "tanh() takes 1 argument"),
+        ("k1 +", "not a valid expression"),
+    ],
+)
+def test_refused_syntax_names_key_and_token(files, expression, token):
+    model = files("hoffmann.toml", 'K11 = { expression = "k1 + k/2"', f'K11 = {{ expression = "{expression}"')
+    message = load_error(model)
+    assert "definitions.K11" in message and "hoffmann.toml" in message
+    assert token in message
+
+
+def test_allowed_functions_parse():
+    tree = parse("abs(x)*sign(x) + exp(x) - log(x)/sqrt(x) + tanh(x)**2 + sin(x)*cos(x) + min(x, 1) - max(x, 1, 2)",
+                 source="f", key="k", names={"x"})
+    assert tree[0] == "sub"
+
+
+def test_malformed_toml_is_one_line(files):
+    model = files("ostermeyer.toml", "[states.mu]", "[states.mu")
+    message = load_error(model)
+    assert "ostermeyer.toml" in message and "malformed TOML" in message
+
+
+def test_unknown_name(files):
+    model = files("ostermeyer.toml", '"-alpha*((beta + abs(r))*mu - gamma*T_p)"',
+                  '"-alpha*((beta + abs(r))*mu - gama*T_p)"')
+    message = load_error(model)
+    assert "ostermeyer.toml" in message and "states.mu.rate" in message and "unknown name 'gama'" in message
+
+
+def test_definition_used_before_its_declaration(files):
+    model = files("hoffmann.toml", 'K11 = { expression = "k1 + k/2"', 'K11 = { expression = "k1 + K22 - k2"')
+    message = load_error(model)
+    assert "definitions.K11" in message and "'K22' is used before its declaration" in message
+
+
+def test_state_of_the_law_in_mechanics_is_unknown(files):
+    model = files("hoffmann.toml", 'force = "-(c1*dot(x1) + K11*x1 + K12*x2) - F_r"',
+                  'force = "-(c1*dot(x1) + K11*x1 + K12*x2) - F_r*T_p"')
+    assert "unknown name 'T_p'" in load_error(model)
+
+
+def test_law_needs_a_contact_quantity_the_mechanics_does_not_provide(files):
+    model = files("ostermeyer.toml", 'inputs = ["F_n", "v_r"]', 'inputs = ["F_n", "v_r", "p_contact"]')
+    message = load_error(model)
+    assert "ostermeyer.toml" in message and "law.inputs" in message and "'p_contact'" in message
+    assert "provides: F_n, v_r" in message
+
+
+def test_unknown_default_override(files):
+    path = files("hoffmann_ostermeyer.toml", 'friction = "ostermeyer.toml"',
+                 'friction = "ostermeyer.toml"\n\n[defaults]\nbeeta = 3.0')
+    message = load_error(path)
+    assert "defaults.beeta" in message and "unknown parameter 'beeta'" in message
+
+
+def test_default_override_applies(files):
+    path = files("hoffmann_ostermeyer.toml", 'friction = "ostermeyer.toml"',
+                 'friction = "ostermeyer.toml"\n\n[defaults]\nbeta = 12.5')
+    model = modelgen.load_model(path)
+    assert model.parameters["beta"] == 12.5
+    assert model.parameter_info["beta"].unit == "N m/s"
+
+
+def test_missing_default_and_missing_file(files):
+    model = files("hoffmann.toml", 'k1 = { default = 17.5, unit', 'k1 = { unit')
+    assert "parameters.k1.default" in load_error(model)
+    model = files("hoffmann_ostermeyer.toml", 'mechanics = "hoffmann.toml"', 'mechanics = "nowhere.toml"')
+    assert "model.mechanics" in load_error(model) and "nowhere.toml" in load_error(model)
+
+
+def test_name_clash_between_law_and_mechanics(files):
+    model = files("ostermeyer.toml", "T0 = { default", "k1 = { default = 1.0, unit = \"\", description = \"\" }\nT0 = { default")
+    assert "clashes" in load_error(model)
+
+
+def test_unknown_model_name_and_missing_path():
+    with pytest.raises(UserError, match="shipped models: hoffmann_coulomb, hoffmann_ostermeyer"):
+        modelgen.load_model("hoffman_coulomb")
+    with pytest.raises(UserError, match="not found"):
+        modelgen.load_model(Path("/nonexistent/model.toml"))
+
+
+def test_mechanics_file_is_not_a_model(files):
+    message = load_error(files.dir / "hoffmann.toml")
+    assert "mechanics file" in message
+
+
+def test_cli_reports_one_line_and_exit_2(files, tmp_path):
+    from modelgen.cli import main
+
+    sentinel = tmp_path / "sentinel2"
+    model = files("ostermeyer.toml", 'coefficient = "mu"', f'coefficient = "__import__(\'os\').system(\'touch {sentinel}\')"')
+    code = main(["docs", str(model), "--out", str(tmp_path / "out")])
+    assert code == 2
+    assert not sentinel.exists()
