@@ -98,7 +98,8 @@ def test_report_contains_every_figure(baseline):
         assert f'<figure id="{name}">' in html
     assert len(re.findall(r'src="data:image/png;base64,', html)) == len(pngs)
     assert "http://" not in html and "https://" not in html   # self-contained
-    assert "d mu/dt" in html.replace("dmu/dt", "d mu/dt") or "dmu/dt" in html
+    # derived equations of both models
+    assert "dmu/dt" in html and "dT_p/dt" in html and html.count("MAD form, matrix K") == 2
     assert set(summary["provenance"]["timings"]) >= {"identification", "stability", "report", "total"}
 
 

@@ -7,19 +7,6 @@ import click
 from ..errors import UserError
 
 
-def parse_columns(text: str | None) -> dict[str, str] | None:
-    """``"mu=cof,temperature=T_disc"`` -> {"mu": "cof", "temperature": "T_disc"}."""
-    if not text:
-        return None
-    out = {}
-    for part in text.split(","):
-        key, sep, value = part.partition("=")
-        if not sep or not key.strip() or not value.strip():
-            raise UserError(f"--columns expects NAME=COLUMN[,NAME=COLUMN...], got {part!r}")
-        out[key.strip()] = value.strip()
-    return out
-
-
 def parse_alphas(text: str) -> tuple[float, ...]:
     try:
         values = tuple(float(x) for x in text.split(",") if x.strip())
@@ -58,6 +45,7 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, mc, alphas
     CDFs, bootstrap) and the model-error band (fuzzy alpha-cuts), and writes the results
     and a self-contained report.html into OUT.
     """
+    from ..data import parse_column_mapping
     from ..report.equations import model_equations
     from ..report.write import write_outputs
     from ..uq.executor import make_executor
@@ -75,7 +63,7 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, mc, alphas
                            mc=mc, backend=backend)
     stages = Stages(quiet=quiet)
     with make_executor(workers=workers, scheduler=scheduler) as executor:
-        result = run_study(data, parse_columns(columns), options, executor, stages)
+        result = run_study(data, parse_column_mapping(columns) or None, options, executor, stages)
     with stages.stage("report"):
         from ..uq.study import model_by_name
 

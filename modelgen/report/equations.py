@@ -7,10 +7,24 @@ with sympy's unicode pretty-printer so the report needs no math renderer.
 from __future__ import annotations
 
 
+MAX_WIDTH = 110
+
+
 def _pretty(expr) -> str:
     import sympy
 
     return sympy.pretty(expr, use_unicode=True, wrap_line=False)
+
+
+def _fits(text: str) -> bool:
+    return max((len(line) for line in text.splitlines()), default=0) <= MAX_WIDTH
+
+
+def _short(expr) -> str:
+    import sympy
+
+    text = sympy.sstr(expr)
+    return text if len(text) <= MAX_WIDTH else "(expression of the parameters, see the model's docs page)"
 
 
 def model_equations(model) -> list[tuple[str, str]]:
@@ -35,12 +49,16 @@ def model_equations(model) -> list[tuple[str, str]]:
         mat = getattr(sm, name, None)
         if mat is not None:
             items.append((f"MAD form, matrix {name} (rows/columns {coords}), at the equilibrium", _pretty(mat)))
-    if sm.equilibrium:
-        eq = "\n\n".join(f"{k} = {_pretty(v)}" for k, v in sm.equilibrium.items())
-        items.append(("Equilibrium (steady sliding), closed form", eq))
+    closed = "\n\n".join(f"{k} = {_pretty(v)}" for k, v in (sm.equilibrium or {}).items())
+    if closed and _fits(closed):
+        items.append(("Equilibrium (steady sliding), closed form", closed))
+    elif getattr(sm, "equilibrium_residual", None) is not None:
+        rows = [_pretty(sympy.Eq(r, 0)) for r in list(sm.equilibrium_residual)]
+        note = " (closed form solved by modelgen; printed here as the conditions it satisfies)" if closed else ""
+        items.append(("Equilibrium (steady sliding): conditions" + note, "\n\n".join(rows)))
     if sm.validity:
         items.append(("Validity conditions (each must be > 0)",
-                      "\n".join(f"{reason}:  {sympy.sstr(expr)} > 0" for reason, expr in sm.validity)))
+                      "\n".join(f"{reason}:  {_short(expr)} > 0" for reason, expr in sm.validity)))
     items.append(("Stability criterion",
                   f"{sm.n_finite} finite eigenvalues of det(λ² M + λ D + K) = 0 (eigenvalues of the "
                   "state matrix A); stable ⇔ max Re(λ) < 0"))

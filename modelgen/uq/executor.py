@@ -77,7 +77,7 @@ class DaskExecutor(Executor):
 
     kind = "dask"
 
-    def __init__(self, address: str, timeout: float = 30.0):
+    def __init__(self, address: str, timeout: float = 10.0):
         from dask.distributed import Client
 
         try:

@@ -56,7 +56,7 @@ class Stages:
                 bar.close()
             dt = time.perf_counter() - t0
             self.timings[name] = self.timings.get(name, 0.0) + dt
-            self.log(f"{name}: done in {dt:.2f} s")
+        self.log(f"{name}: done in {dt:.2f} s")
 
     def total(self) -> float:
         """Seconds since construction."""

@@ -1,0 +1,42 @@
+"""``modelgen run`` user mistakes: one line, exit status 2, nothing half-written."""
+
+import pytest
+
+from modelgen.cli import main
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--models", "nope"], "unknown model 'nope'"),
+    (["--data", "/nonexistent/procedure.parquet"], "no such file"),
+    (["--workers", "2", "--scheduler", "tcp://127.0.0.1:9"], "either --workers or --scheduler"),
+    (["--workers", "0"], "--workers must be at least 1"),
+    (["--alphas", "0,2"], "--alphas expects"),
+    (["--columns", "mu"], "expected NAME=COLUMN"),
+    (["--mc", "-1"], "--mc must be >= 0"),
+])
+def test_user_mistakes_exit_2(args, message, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["run", "--out", str(out), "--quiet", *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("modelgen: ") and message in err[0]
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_progress_lines_without_tty():
+    import io
+
+    from modelgen.uq.progress import Stages
+
+    stream = io.StringIO()
+    stages = Stages(stream=stream)
+    with stages.stage("identification", total=3) as advance:
+        for _ in range(3):
+            advance(1)
+    text = stream.getvalue().splitlines()
+    assert text[0] == "modelgen: identification: 3 tasks"
+    assert text[1].startswith("modelgen: identification: done in ")
+    assert set(stages.timings) == {"identification"}
+    quiet = Stages(quiet=True, stream=io.StringIO())
+    with quiet.stage("x", total=2):
+        pass
+    assert quiet.stream.getvalue() == ""

@@ -1,0 +1,28 @@
+"""The default study (no --data): the built-in 461-application synthetic procedure."""
+
+import json
+
+import pytest
+
+from modelgen.cli import main
+
+
+@pytest.mark.slow
+def test_default_study_reproduces_the_central_finding(tmp_path):
+    out = tmp_path / "study"
+    assert main(["run", "--out", str(out), "--quiet", "--workers", "2"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    res = summary["results"]
+    assert summary["data"]["n_applications"] == 461
+    widths = {}
+    for name, r in res.items():
+        p = r["p_stable"]
+        assert p["min"] <= p["nominal"] <= p["max"]
+        assert r["n_applications"] + r["n_failed"] == 461
+        assert r["n_applications"] >= 400
+        # 400+ applications carry about +-2 % of sampling uncertainty (binomial standard error)
+        assert 0.015 < r["bootstrap"]["nominal"]["std"] < 0.03
+        widths[name] = p["max"] - p["min"]
+    # the paper's central finding: the Ostermeyer law's model-error band is much narrower
+    assert widths["hoffmann_ostermeyer"] < 0.25 * widths["hoffmann_coulomb"]
+    assert widths["hoffmann_coulomb"] > 0.3
