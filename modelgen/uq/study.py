@@ -516,6 +516,8 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
             "options": {"alphas": [float(a) for a in fuzzy.check_alphas(options.alphas)],
                         "n_boot": options.n_boot, "ci_level": options.ci_level, "mc": options.mc,
                         "chunk_size": options.chunk_size, "backend": options.backend},
+            "evaluators": {n: str(getattr(_evaluator(n, options.backend), "backend", options.backend))
+                           for n in options.models},
             "executor": executor.describe(),
             "timings": stages.timings,
         },
