@@ -14,6 +14,7 @@ coordinates, ``n_finite`` finite eigenvalues, ``n_states`` first-order states.
 from __future__ import annotations
 
 import ctypes
+import hashlib
 import importlib.util
 import sys
 import warnings
@@ -49,8 +50,8 @@ def generated_location(model) -> Path:
 
 def _load_module(folder: Path, name: str):
     path = folder / render.output_names(name)["numpy/model.py.j2"]
-    digest = render.header_hash(path) or "unknown"
-    module_name = f"modelgen_generated.{render.c_identifier(name)}_{digest[:12]}"
+    key = hashlib.sha256(f"{path.resolve()}:{render.header_hash(path)}".encode()).hexdigest()[:16]
+    module_name = f"modelgen_generated.{render.c_identifier(name)}_{key}"
     if module_name in sys.modules:
         return sys.modules[module_name]
     spec = importlib.util.spec_from_file_location(module_name, path)

@@ -59,7 +59,7 @@ class ModelIR:
     law_parameter_index: tuple[int, ...]      # position of each law parameter in parameter_names
     law_state_names: tuple[str, ...]
     law_input_names: tuple[str, ...]
-    reasons: tuple[str, ...]                   # validity reasons; code k>0 means reasons[k-1]
+    reasons: tuple[str, ...]   # code k>0 means reasons[k-1]; the last one: no steady state found
     n_finite: int
     newton: bool                               # equilibrium by Newton (no closed form)
     functions: dict[str, Function] = field(default_factory=dict)
@@ -149,7 +149,9 @@ def build_ir(sym) -> ModelIR:
         law_parameter_index=law_index,
         law_state_names=tuple(str(s) for s in law.states),
         law_input_names=tuple(str(u) for u in law.inputs),
-        reasons=tuple(reason for reason, _ in sym.validity) + ("no finite steady state",),
+        reasons=tuple(reason for reason, _ in sym.validity) + (
+            "steady state not found (Newton did not converge)" if sym.equilibrium is None
+            else "no real steady state",),
         n_finite=int(sym.n_finite),
         newton=sym.equilibrium is None,
     )

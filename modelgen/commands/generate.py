@@ -27,10 +27,8 @@ def command(models, check, out):
         stale = [path for model in loaded for path in check_model(model, root / model.name)]
         stale += _docs(loaded, check=True)
         if stale:
-            click.echo("stale generated files (run `modelgen generate`):", err=True)
-            for path in stale:
-                click.echo(f"  {path}", err=True)
-            raise click.exceptions.Exit(1)
+            listing = "\n".join(f"  {path}" for path in stale)
+            raise click.ClickException(f"stale generated files (run `modelgen generate`):\n{listing}")
         click.echo(f"generated code is up to date for {', '.join(m.name for m in loaded)}")
         return
     for model in loaded:

@@ -1,0 +1,89 @@
+"""Compile cache: atomic concurrent builds, no-compiler fallback, compiler errors surfaced."""
+
+import os
+import subprocess
+import sys
+import textwrap
+import warnings
+
+import numpy as np
+import pytest
+
+import modelgen
+from modelgen.codegen import build, evaluators
+from modelgen.errors import BuildError
+
+CHILD = textwrap.dedent("""
+    import os, sys, time
+    while not os.path.exists(sys.argv[1]):
+        time.sleep(0.001)
+    import modelgen
+    ev = modelgen.load_model("hoffmann_ostermeyer").evaluator("c")
+    print(ev.backend, ev.library.path, repr(float(ev.max_real({})[0])))
+""")
+
+
+def test_four_processes_build_the_same_library(tmp_path):
+    env = dict(os.environ, MODELGEN_CACHE_DIR=str(tmp_path / "cache"))
+    go = tmp_path / "go"
+    procs = [subprocess.Popen([sys.executable, "-c", CHILD, str(go)], env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(4)]
+    go.write_text("")
+    results = [p.communicate(timeout=300) for p in procs]
+    assert all(p.returncode == 0 for p in procs), [err for _, err in results]
+    lines = {out.strip() for out, _ in results}
+    assert len(lines) == 1  # same backend, same library path, same number
+    backend, path, value = lines.pop().split()
+    assert backend == "c" and os.path.isabs(path) and np.isfinite(float(value))
+    libs = os.listdir(tmp_path / "cache" / "lib")
+    assert [name for name in libs if name.endswith(".tmp")] == []  # no half-written leftovers
+    assert os.path.basename(path) in libs
+
+
+@pytest.fixture
+def fresh_cache(tmp_path, monkeypatch):
+    # a different compiler changes the library hash, so cached builds are never reused here
+    monkeypatch.setattr(evaluators, "_warned", set())
+    build._compiler_version.cache_clear()
+    yield tmp_path
+    build._compiler_version.cache_clear()
+
+
+def test_no_compiler_auto_warns_once_and_uses_numpy(fresh_cache, monkeypatch):
+    monkeypatch.setenv("CC", str(fresh_cache / "no-such-compiler"))
+    model = modelgen.load_model("hoffmann_ostermeyer")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        first = model.evaluator("auto")
+        second = model.evaluator("auto")
+    assert first.backend == second.backend == "numpy"
+    assert len([w for w in caught if "C backend unavailable" in str(w.message)]) == 1
+    ref = model.evaluator("reference")
+    params = {"alpha": np.linspace(0.08, 0.12, 7)}
+    assert np.allclose(first.max_real(params), ref.max_real(params), rtol=1e-10, atol=1e-12)
+    with pytest.raises(BuildError, match="no-such-compiler"):
+        model.evaluator("c")
+
+
+def test_failed_build_raises_with_compiler_message(fresh_cache, monkeypatch):
+    fake = fresh_cache / "fakecc"
+    fake.write_text("#!/bin/sh\nif [ \"$1\" = --version ]; then echo fakecc 1.0; exit 0; fi\n"
+                    "echo 'fakecc: error: this compiler refuses everything' >&2\nexit 1\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("CC", str(fake))
+    model = modelgen.load_model("hoffmann_coulomb")
+    with pytest.raises(BuildError, match="refuses everything"):
+        model.evaluator("c")
+    with pytest.warns(RuntimeWarning, match="C backend unavailable"):
+        assert model.evaluator("auto").backend == "numpy"
+
+
+def test_library_name_depends_on_flags_and_source(tmp_path, monkeypatch):
+    monkeypatch.setenv("MODELGEN_CACHE_DIR", str(tmp_path))
+    src = tmp_path / "a.c"
+    src.write_text("double f(double x) { return 2 * x; }\n")
+    one = build.library_path("a", [src], ("-O2",))
+    assert build.library_path("a", [src], ("-O2",)) == one
+    assert build.library_path("a", [src], ("-O1",)) != one
+    src.write_text("double f(double x) { return 3 * x; }\n")
+    assert build.library_path("a", [src], ("-O2",)) != one

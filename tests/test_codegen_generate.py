@@ -1,0 +1,132 @@
+"""`modelgen generate`: headers, staleness check, determinism, Newton fallback, user models."""
+
+import dataclasses
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import modelgen
+from modelgen import paths
+from modelgen.cli import main
+from modelgen.codegen import evaluators, generate_model, render
+from modelgen.codegen.evaluators import CLibrary, Evaluator
+from modelgen.codegen.ir import build_ir
+
+
+def test_generate_then_check_is_clean(tmp_path, capsys):
+    assert main(["generate", "--out", str(tmp_path)]) == 0
+    files = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*.*") if "__pycache__" not in p.parts)
+    assert "hoffmann_ostermeyer/hoffmann_ostermeyer.c" in files
+    assert "hoffmann_coulomb/hoffmann_coulomb_numpy.py" in files
+    for name in files:
+        head = (tmp_path / name).read_text()[:400]
+        assert "DO NOT EDIT" in head and "from template" in head and "inputs sha256: " in head
+    assert main(["generate", "--check", "--out", str(tmp_path)]) == 0
+
+
+def test_check_fails_after_template_edit(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "generated"
+    assert main(["generate", "--out", str(out)]) == 0
+    templates = tmp_path / "templates"
+    shutil.copytree(paths.templates_dir(), templates, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(paths, "templates_dir", lambda: templates)
+    assert main(["generate", "--check", "--out", str(out)]) == 0
+    capsys.readouterr()
+    c_template = templates / "c" / "model.c.j2"
+    c_template.write_text(c_template.read_text() + "/* edited */\n")
+    assert main(["generate", "--check", "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "stale" in err and "hoffmann_ostermeyer.c" in err and "hoffmann_coulomb_numpy.py" in err
+    assert main(["generate", "--out", str(out)]) == 0
+    assert main(["generate", "--check", "--out", str(out)]) == 0
+    assert (out / "hoffmann_coulomb" / "hoffmann_coulomb.c").read_text().endswith("/* edited */\n")
+
+
+def copy_model(tmp_path):
+    for name in ("hoffmann_ostermeyer.toml", "hoffmann.toml", "ostermeyer.toml"):
+        shutil.copy(paths.models_dir() / name, tmp_path / name)
+    return tmp_path / "hoffmann_ostermeyer.toml"
+
+
+def test_model_file_edit_makes_generated_code_stale(tmp_path):
+    path = copy_model(tmp_path)
+    model = modelgen.load_model(path)
+    out = tmp_path / "gen"
+    generate_model(model, out)
+    assert modelgen.codegen.check(model, out) == []
+    (tmp_path / "ostermeyer.toml").write_text((tmp_path / "ostermeyer.toml").read_text() + "\n# note\n")
+    stale = modelgen.codegen.check(modelgen.load_model(path), out)
+    assert sorted(p.name for p in stale) == sorted(render.output_names(model.name).values())
+
+
+def test_user_model_goes_to_cache_and_matches_shipped(tmp_path):
+    user = modelgen.load_model(copy_model(tmp_path))
+    ev = user.evaluator("c")
+    assert paths.cache_dir() in ev.folder.parents
+    shipped_model = modelgen.load_model("hoffmann_ostermeyer")
+    shipped = shipped_model.evaluator("c")
+    committed = paths.generated_dir() / "hoffmann_ostermeyer"
+    # committed code is used exactly when it is current; otherwise a fresh copy in the cache
+    assert (shipped.folder == committed) == (modelgen.codegen.check(shipped_model, committed) == [])
+    params = {"alpha": np.linspace(0.05, 1.0, 9)}
+    assert np.array_equal(ev.max_real(params), shipped.max_real(params))
+
+
+RENDER = """
+import sys, modelgen
+from modelgen.codegen import render
+from modelgen.codegen.ir import build_ir
+model = modelgen.load_model(sys.argv[1])
+texts = render.render(build_ir(model.symbolic), "0" * 64)
+sys.stdout.write("".join(texts[k] for k in sorted(texts)))
+"""
+
+
+def test_output_is_deterministic_across_hash_seeds():
+    outputs = set()
+    for seed in ("1", "2"):
+        env = dict(os.environ, PYTHONHASHSEED=seed)
+        result = subprocess.run([sys.executable, "-c", RENDER, "hoffmann_ostermeyer"], env=env,
+                                capture_output=True, text=True, timeout=300)
+        assert result.returncode == 0, result.stderr
+        outputs.add(result.stdout)
+    assert len(outputs) == 1
+
+
+def test_parameters_print_as_slots_never_names():
+    text = (paths.generated_dir() / "hoffmann_ostermeyer" / "hoffmann_ostermeyer.c").read_text()
+    body = text.split("static int point", 1)[1]
+    assert "p[13*n + i]" in body
+    for name in ("alpha", "v_belt", "epsilon"):
+        assert name not in body
+
+
+@pytest.mark.parametrize("backend", ["c", "numpy"])
+def test_newton_equilibrium_matches_closed_form(tmp_path, backend):
+    """With no closed form, the generated code solves the residual by Newton."""
+    model = modelgen.load_model("hoffmann_ostermeyer")
+    sym = dataclasses.replace(model.symbolic, equilibrium=None)
+    ir = build_ir(sym)
+    assert ir.newton and "eq_residual" in ir.functions
+    render.write_files(render.render(ir, render.input_hash(model.spec.files)), tmp_path)
+    library = CLibrary(tmp_path, model.name) if backend == "c" else None
+    newton = Evaluator(model, tmp_path, backend, library)
+    closed = model.evaluator("c")
+    rng = np.random.default_rng(0)
+    params = {k: v * rng.uniform(0.8, 1.2, 200) for k, v in model.parameters.items()}
+    a, b = newton.equilibrium(params), closed.equilibrium(params)
+    for name in a:
+        assert np.allclose(a[name], b[name], rtol=1e-10, atol=1e-12)
+    assert np.allclose(newton.max_real(params), closed.max_real(params), rtol=1e-9, atol=1e-12)
+
+
+def test_generation_is_fast_enough_to_run_inline():
+    model = modelgen.load_model("hoffmann_coulomb")
+    ir = build_ir(model.symbolic)
+    assert set(ir.functions) >= {"equilibrium", "validity", "matrices", "state_matrix", "char_poly",
+                                 "rhs", "jacobian", "law_rates"}
+    assert evaluators.CHUNK >= 1024

@@ -1,0 +1,126 @@
+"""The hand-written small-matrix eigen kernel against LAPACK (numpy.linalg.eigvals)."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from modelgen.codegen import build
+from modelgen.codegen.numeric import hurwitz_stable
+
+
+@pytest.fixture(scope="module")
+def kernel():
+    return build.kernel()
+
+
+def kernel_eigvals(kernel, a):
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    n_mat, n, _ = a.shape
+    wr, wi = np.empty((n_mat, n)), np.empty((n_mat, n))
+    kernel.mg_eigvals_batch(n_mat, n, a.ctypes.data, wr.ctypes.data, wi.ctypes.data)
+    return wr + 1j * wi
+
+
+def matching_error(lam, ref):
+    """Largest distance from each reference eigenvalue to its nearest kernel eigenvalue,
+    relative to the spectral radius (set by set)."""
+    dist = np.abs(lam[:, :, None] - ref[:, None, :]).min(axis=1)
+    return (dist / np.abs(ref).max(axis=1, keepdims=True)).max()
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(1, 10), seed=st.integers(0, 2**32 - 1), scale=st.sampled_from([1e-6, 1.0, 1e6]))
+def test_random_matrices_match_lapack(kernel, n, seed, scale):
+    rng = np.random.default_rng(seed)
+    a = scale * rng.standard_normal((200, n, n))
+    lam = kernel_eigvals(kernel, a)
+    assert np.isfinite(lam).all()
+    assert matching_error(lam, np.linalg.eigvals(a)) < 1e-9
+
+
+def test_badly_scaled_matrices_match_lapack(kernel):
+    # balancing matters: rows/columns scaled over 12 orders of magnitude
+    rng = np.random.default_rng(1)
+    d = 10.0 ** rng.uniform(-6, 6, (500, 6))
+    a = d[:, :, None] * rng.standard_normal((500, 6, 6)) / d[:, None, :]
+    assert matching_error(kernel_eigvals(kernel, a), np.linalg.eigvals(a)) < 1e-9
+
+
+def test_sorted_descending_and_conjugate_pairs(kernel):
+    a = np.random.default_rng(2).standard_normal((1000, 6, 6))
+    lam = kernel_eigvals(kernel, a)
+    assert (np.diff(lam.real, axis=1) <= 0).all()
+    # conjugate pairs come out exactly conjugate
+    assert np.allclose(np.sort_complex(lam), np.sort_complex(lam.conj()), rtol=0, atol=1e-12)
+
+
+def test_max_real_batch(kernel):
+    a = np.random.default_rng(3).standard_normal((5000, 6, 6))
+    out = np.empty(5000)
+    kernel.mg_max_real_batch(5000, 6, a.ctypes.data, out.ctypes.data)
+    ref = np.linalg.eigvals(a).real.max(axis=1)
+    assert np.abs(out - ref).max() < 1e-12 * np.abs(np.linalg.eigvals(a)).max()
+
+
+def test_nan_input_gives_nan(kernel):
+    a = np.eye(4)[None].copy()
+    a[0, 1, 2] = np.nan
+    assert np.isnan(kernel_eigvals(kernel, a)).all()
+
+
+def test_known_spectrum(kernel):
+    # companion-like block with eigenvalues -1 +- 2i, 0.5, -3
+    q = np.random.default_rng(4).standard_normal((4, 4))
+    d = np.array([[-1.0, 2.0, 0, 0], [-2.0, -1.0, 0, 0], [0, 0, 0.5, 0], [0, 0, 0, -3.0]])
+    a = (q @ d @ np.linalg.inv(q))[None]
+    lam = kernel_eigvals(kernel, a)[0]
+    assert np.allclose(lam, [0.5, -1 + 2j, -1 - 2j, -3.0], rtol=0, atol=1e-12)
+
+
+def test_coalescing_eigenvalues_error_is_sqrt_eps(kernel):
+    """A defective double eigenvalue (the flutter boundary) is ill-conditioned: a
+    perturbation eps*|A| moves it by ~sqrt(eps*|A|). Kernel and LAPACK then disagree by
+    that much, but max Re stays within a few sqrt(eps)*|A| of the exact value."""
+    rng = np.random.default_rng(5)
+    errors = []
+    for _ in range(200):
+        jordan = np.array([[0.0, 1.0, 0, 0], [0, 0.0, 0, 0], [0, 0, -2.0, 5.0], [0, 0, -5.0, -2.0]])
+        jordan[0, 0] = jordan[1, 1] = -0.3      # double eigenvalue -0.3, one Jordan block
+        q = rng.standard_normal((4, 4))
+        a = q @ jordan @ np.linalg.inv(q)
+        out = np.empty(1)
+        kernel.mg_max_real_batch(1, 4, np.ascontiguousarray(a[None]).ctypes.data, out.ctypes.data)
+        errors.append(abs(out[0] + 0.3) / np.linalg.norm(a, 2))
+    errors = np.array(errors)
+    assert errors.max() < 50 * np.sqrt(np.finfo(float).eps)
+    assert np.median(errors) > 1e-13  # genuinely worse than simple eigenvalues
+
+
+@settings(max_examples=30, deadline=None)
+@given(n=st.integers(1, 10), seed=st.integers(0, 2**32 - 1))
+def test_hurwitz_matches_roots(kernel, n, seed):
+    rng = np.random.default_rng(seed)
+    roots = rng.standard_normal((300, n)) * 0.5 - 0.2 + 1j * rng.standard_normal((300, n))
+    # real polynomials: pair each complex root with its conjugate
+    roots[:, 1::2] = roots[:, 0::2][:, : roots[:, 1::2].shape[1]].conj()
+    if n % 2:
+        roots[:, -1] = roots[:, -1].real
+    coef = np.array([np.poly(r).real for r in roots])
+    stable_true = roots.real.max(axis=1) < 0
+    margin = np.abs(roots.real).min(axis=1) > 1e-6
+    out = np.empty(300, dtype=np.int8)
+    kernel.mg_hurwitz_batch(300, n, np.ascontiguousarray(coef).ctypes.data, out.ctypes.data)
+    assert ((out == 1) == stable_true)[margin].all()
+    assert (hurwitz_stable(coef) == stable_true)[margin].all()
+    assert (hurwitz_stable(-coef) == stable_true)[margin].all()  # sign of c0 does not matter
+
+
+def test_polynomial_roots_alternative(kernel):
+    rng = np.random.default_rng(6)
+    a = rng.standard_normal((500, 6, 6))
+    coef = np.ascontiguousarray(np.array([np.poly(m) for m in a]))
+    wr, wi = np.empty((500, 6)), np.empty((500, 6))
+    kernel.mg_poly_roots_batch(500, 6, coef.ctypes.data, wr.ctypes.data, wi.ctypes.data)
+    ref = np.array([np.roots(c) for c in coef])
+    assert matching_error(wr + 1j * wi, ref) < 1e-9
