@@ -69,11 +69,24 @@ class LawSimulator:
     A: tuple | None
     b: tuple | None
     _fns: object = field(default=None, repr=False, compare=False)
+    _generated: object = field(default=None, repr=False, compare=False)
 
     def __getstate__(self):
         state = dict(self.__dict__)
         state["_fns"] = None
+        state["_generated"] = None
         return state
+
+    def _generated_simulator(self):
+        """(simulate_law, model) of the code generator, or False when unavailable."""
+        if self._generated is None:
+            try:
+                from modelgen.codegen import simulate as generated
+
+                self._generated = (generated.simulate_law, generated._model(self.name))
+            except Exception:  # no generator, no matching model: NumPy path
+                self._generated = False
+        return self._generated
 
     def _compile(self):
         if self._fns is None:
@@ -100,13 +113,12 @@ class LawSimulator:
         x0 = np.asarray(x0, dtype=np.float64)
         inputs = np.atleast_2d(np.asarray(inputs, dtype=np.float64))
         if backend in ("auto", "c"):
-            try:
-                from modelgen.codegen.simulate import simulate_law
-            except ImportError:
-                if backend == "c":
-                    raise
-            else:
-                return np.asarray(simulate_law(self.name, params, x0, inputs, dt), dtype=np.float64)
+            generated = self._generated_simulator()
+            if generated:
+                simulate_law, model = generated
+                return np.asarray(simulate_law(model, params, x0, inputs, dt), dtype=np.float64)
+            if backend == "c":
+                raise RuntimeError(f"no generated simulator for friction law {self.name!r}")
         rates, lin = self._compile()
         T = inputs.shape[1]
         ns = len(self.states)

@@ -10,7 +10,7 @@
   friction physics), not white sensor noise, whose min/max grow with the sample count.
 * **Laws with states** (Ostermeyer): TVR (:mod:`modelgen.identify.tvr`) smooths the
   measured states (mu, T_p) and returns their derivatives; the inputs (F_n, v_r) are
-  smoothed too.  The known-structure library (:func:`modelgen.identify.library.known_structure`)
+  smoothed quadratically (they are set-point profiles).  The known-structure library (:func:`modelgen.identify.library.known_structure`)
   turns each rate into a linear regression; the coefficients map back to the physical
   parameters (alpha, beta, gamma, delta, epsilon, T0 in tribometer units: W, °C, s).
   Optionally an output-error fit refines them (simulate and match with
@@ -38,7 +38,7 @@ import numpy as np
 
 from . import bands as _bands
 from . import library as _library
-from .tvr import smooth
+from .tvr import smooth, smooth_quadratic
 
 __all__ = ["FitOptions", "PreparedLaw", "ApplicationFit", "prepare", "fit_application", "fit_procedure"]
 
@@ -47,8 +47,10 @@ __all__ = ["FitOptions", "PreparedLaw", "ApplicationFit", "prepare", "fit_applic
 class FitOptions:
     """Settings of one fit (all picklable numbers).
 
-    alpha_mu, alpha_T, alpha_inputs: TVR weights (s^2, see :mod:`modelgen.identify.tvr`)
-        for the COF, the temperature and the inputs.
+    alpha_mu, alpha_T: TVR weights (s^2, see :mod:`modelgen.identify.tvr`) for the COF
+        and the temperature.
+    tau_inputs: time scale (s) of the quadratic smoothing of the controlled inputs
+        (normal force, speed), which are smooth set-point profiles plus sensor noise.
     trim: fraction of samples left out of the regression at each end (TVR boundary).
     rcond: singular values of a rate's column-normalised library below ``rcond`` times the
         largest count as exactly degenerate (those coefficients are not determined at all).
@@ -62,7 +64,7 @@ class FitOptions:
 
     alpha_mu: float = 0.003
     alpha_T: float = 0.003
-    alpha_inputs: float = 0.05
+    tau_inputs: float = 0.1
     trim: float = 0.0
     rcond: float = 1e-9
     max_rel_se: float = 1.0
@@ -326,7 +328,7 @@ def fit_application(app, law, options=None) -> ApplicationFit:
         diagnostics[f"tvr_iterations_{state}"] = info.iterations
     for name in prepared.inputs:
         raw = np.asarray(getattr(app, prepared.measured.get(name, name)), dtype=np.float64)
-        values[name] = smooth(raw, dt, opts.alpha_inputs, tol=1e-2)[0]
+        values[name] = smooth_quadratic(raw, dt, opts.tau_inputs)
     if not all(np.all(np.isfinite(v)) for v in values.values()):
         return _failed(app_id, prepared, "non-finite samples", diagnostics)
 

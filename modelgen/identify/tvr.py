@@ -52,7 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solveh_banded
 
-__all__ = ["differentiate", "smooth", "TVRInfo"]
+__all__ = ["differentiate", "smooth", "smooth_quadratic", "TVRInfo"]
 
 
 @dataclass(frozen=True)
@@ -190,3 +190,18 @@ def differentiate(signal, dt: float, alpha: float, **options) -> np.ndarray:
     """
     options.pop("return_info", None)
     return smooth(signal, dt, alpha, **options)[1]
+
+
+def smooth_quadratic(signal, dt: float, tau: float) -> np.ndarray:
+    """Quadratic (Whittaker) smoothing for slowly varying, controlled inputs.
+
+    Minimises ``1/2 integral (u - f)^2 dt + 1/2 tau^4 integral (u'')^2 dt`` with the same
+    grid, second differences and natural ends as :func:`smooth`; one banded solve.
+    ``tau`` (s) is the time scale below which variation is removed (the filter's
+    half-power frequency is ``1/(2 pi tau)``). Linear in the signal, independent of the
+    rate. Returns ``u`` (n,) in the signal's units.
+    """
+    f = _check(signal, dt, tau)
+    n = f.size
+    q = np.ones(n - 2)
+    return solveh_banded(_system(q, n, tau**4 / dt**4), f, lower=True, check_finite=False)

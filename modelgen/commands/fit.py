@@ -1,0 +1,77 @@
+"""``modelgen fit``: fit a friction law to every application of a measurement file."""
+
+from __future__ import annotations
+
+import click
+
+
+@click.command("fit")
+@click.option("--data", "data", type=click.Path(dir_okay=False), default=None,
+              help="Measurement file (Parquet or CSV); default: the built-in synthetic procedure.")
+@click.option("--model", "model", default="hoffmann_ostermeyer", show_default=True,
+              help="Shipped model name or path to a model .toml; its friction law is fitted.")
+@click.option("--out", "out", type=click.Path(file_okay=False), required=True,
+              help="Output directory; parameters.csv is written there.")
+@click.option("--columns", default=None, metavar="NAME=COLUMN,...",
+              help="Map documented column names to the file's, e.g. mu=COF,temperature=T_disc.")
+@click.option("--jobs", type=int, default=0, show_default=True,
+              help="Worker processes (0: one per CPU, 1: in this process).")
+@click.option("--refine", is_flag=True, help="Refine each fit by output error (simulate and match).")
+@click.option("--alpha-mu", type=float, default=None, help="TVR weight for the COF, s^2.")
+@click.option("--alpha-T", "alpha_T", type=float, default=None, help="TVR weight for the temperature, s^2.")
+def command(data, model, out, columns, jobs, refine, alpha_mu, alpha_T):
+    """Fit the friction law of MODEL to each application; write OUT/parameters.csv.
+
+    One row per application: the law parameters (tribometer units), the smoothed COF
+    mean/min/max, the bias bands, diagnostics, a status (ok, non-identifiable, failed)
+    and the reason. Applications the reader rejected are kept with their reason.
+    """
+    import csv
+    import os
+    from pathlib import Path
+
+    from ..data import default_procedure, open_procedure, parse_column_mapping
+    from ..errors import UserError
+    from ..identify.fit import FitOptions, fit_procedure, parameter_rows, prepare
+    from ..model import load_model
+
+    law = load_model(model).symbolic.friction_law
+    options = {"refine": refine}
+    if alpha_mu is not None:
+        options["alpha_mu"] = alpha_mu
+    if alpha_T is not None:
+        options["alpha_T"] = alpha_T
+    for name in ("alpha_mu", "alpha_T"):
+        if name in options and not options[name] > 0:
+            raise UserError(f"--{name.replace('_', '-')} must be positive, got {options[name]}")
+    procedure = open_procedure(data if data else default_procedure(), columns=parse_column_mapping(columns))
+    prepared = prepare(law)
+    workers = (os.cpu_count() or 1) if jobs == 0 else jobs
+    if workers < 1:
+        raise UserError(f"--jobs must be >= 0, got {jobs}")
+    if workers == 1:
+        fits = fit_procedure(procedure, prepared, options=FitOptions(**options))
+    else:
+        from ..uq.executor import ProcessExecutor
+
+        with ProcessExecutor(workers) as executor:
+            fits = fit_procedure(procedure, prepared, executor=executor, options=FitOptions(**options))
+    rows = parameter_rows(fits)
+    out_dir = Path(out)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot create output directory: {exc.strerror}", source=str(out_dir)) from None
+    target = out_dir / "parameters.csv"
+    fields = list(rows[0]) if rows else ["application", "law", "status", "reason"]
+    tmp = target.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=fields)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: (f"{v:.10g}" if isinstance(v, float) else v) for k, v in row.items()})
+    os.replace(tmp, target)
+    counts = {s: sum(f.status == s for f in fits) for s in ("ok", "non-identifiable", "failed")}
+    click.echo(f"fitted {law.name} to {len(fits)} applications "
+               f"({counts['ok']} ok, {counts['non-identifiable']} non-identifiable, {counts['failed']} failed)"
+               f" -> {target}")
