@@ -88,9 +88,18 @@ def parameter_histograms(title: str, params: dict[str, np.ndarray], units: dict[
     axes = fig.subplots(rows, cols, squeeze=False).ravel()
     for ax, name in zip(axes, names):
         x = finite(params[name])
-        ax.hist(x, bins=_bins(x), color=_COLORS["nominal"], alpha=0.8, edgecolor="white")
         unit = (units or {}).get(name, "")
-        ax.set_xlabel(f"{name} [{unit}]" if unit else name)
+        label = f"{name} [{unit}]" if unit else name
+        if x.size:
+            lo, hi = np.percentile(x, [1.0, 99.0])
+            pad = 0.1 * (hi - lo) if hi > lo else max(abs(lo), 1.0) * 0.1
+            lo, hi = lo - pad, hi + pad
+            outside = int(np.sum((x < lo) | (x > hi)))
+            ax.hist(x[(x >= lo) & (x <= hi)], bins=_bins(x), range=(lo, hi),
+                    color=_COLORS["nominal"], alpha=0.8, edgecolor="white")
+            if outside:
+                label += f"\n({outside} outside the range shown)"
+        ax.set_xlabel(label)
     for ax in axes[len(names):]:
         ax.set_visible(False)
     axes[0].set_ylabel("applications")

@@ -481,6 +481,13 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
             by_model[rec.model].append(rec)
     with stages.stage("stability"):
         studies = {n: _analyse(n, by_model[n], options, s) for n in options.models}
+    for n, ms in studies.items():
+        if not np.isfinite(ms.nominal).any():
+            reasons = sorted({r.reason for r in ms.records})[:3]
+            from ..errors import UserError
+
+            raise UserError(f"{n}: no usable application out of {len(ms.records)} "
+                            f"({'; '.join(reasons) or 'no applications'})", source=str(path))
     with stages.stage("statistics"):
         summaries = {}
         for n, ms in studies.items():
