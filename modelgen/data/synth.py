@@ -54,7 +54,7 @@ RAMP_START_FRACTION = 0.1
 RAMP_SECONDS = 3.0
 #: pause between applications (s), disc cooling rate in the pause (1/s), ambient (°C)
 PAUSE_SECONDS = 60.0
-PAUSE_COOLING_RATE = 8.0e-4
+PAUSE_COOLING_RATE = 1.6e-3
 AMBIENT_C = 25.0
 #: disc temperature at the start of application 1 (after bedding-in), °C
 INITIAL_TEMPERATURE_C = 107.0
@@ -77,6 +77,10 @@ MEMORY_SIGMA = 0.025      # stationary std of the application-to-application pat
 MEMORY_CORRELATION = 0.97  # lag-1 correlation of the memory between applications
 CYCLE_AMPLITUDE = 0.008   # relative amplitude of the patch growth/destruction cycle
 CYCLE_PERIOD_S = (15.0, 40.0)
+#   wear, and with it the patch turnover, grows with friction power: the cycle amplitude
+#   scales as (P / PATCH_POWER_W) ** PATCH_POWER_EXPONENT
+PATCH_POWER_W = 700.0
+PATCH_POWER_EXPONENT = 1.0
 
 #: sensor noise (standard deviations) and drift
 NOISE = {"mu": 0.0025, "temperature": 0.3, "normal_force": 0.003, "velocity": 0.002}
@@ -206,7 +210,8 @@ def carried_over_starts(params, power, dt, n_apps):
     return mu_start, T_start
 
 
-def model_error(rng: np.random.Generator, n_apps: int, time: np.ndarray, duration: float):
+def model_error(rng: np.random.Generator, n_apps: int, time: np.ndarray, duration: float,
+                power: np.ndarray):
     """Relative modulation of mu by the patch process, (n_apps, n_samples).
 
     Memory: an AR(1) sequence over application boundaries, linearly interpolated over
@@ -224,6 +229,7 @@ def model_error(rng: np.random.Generator, n_apps: int, time: np.ndarray, duratio
     period = rng.uniform(*CYCLE_PERIOD_S, n_apps)
     phase = rng.uniform(0.0, 2.0 * np.pi, n_apps)
     amp = CYCLE_AMPLITUDE * rng.uniform(0.5, 1.5, n_apps)
+    amp = amp * (power / PATCH_POWER_W) ** PATCH_POWER_EXPONENT
     cycle = amp[:, None] * np.sin(2.0 * np.pi * time[None, :] / period[:, None] + phase[:, None])
     return drift + cycle
 
@@ -262,7 +268,8 @@ def generate(n_applications=461, seed=0, duration=50.0, rate=100.0, model_error_
     power = np.abs(force * velocity)
     mu_start, T_start = carried_over_starts(params, power, dt, n_apps)
     mu_law, temp = integrate_law(params, power, dt, mu_start, T_start)
-    patch = model_error(rng_err, n_apps, t_local, duration) if model_error_on else np.zeros_like(mu_law)
+    patch = (model_error(rng_err, n_apps, t_local, duration, sched.power) if model_error_on
+             else np.zeros_like(mu_law))
     mu_true = mu_law * (1.0 + patch)
 
     time = (np.arange(n_apps) * (n_samples * dt))[:, None] + t_local[None, :]
