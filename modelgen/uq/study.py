@@ -142,7 +142,7 @@ def _prepared(name: str):
     return _PREPARED[name]
 
 
-def _coulomb_record(name: str, fit) -> AppRecord:
+def _coulomb_record(name: str, law, fit) -> AppRecord:
     """Coulomb path from a fit's smoothed-COF statistics: the constant COF is the mean."""
     rec = AppRecord(name, int(fit.application), "ok", "")
     c = fit.coulomb
@@ -150,14 +150,14 @@ def _coulomb_record(name: str, fit) -> AppRecord:
         rec.status, rec.reason = "failed", fit.reason or "no usable COF samples"
         return rec
     rec.coulomb = dict(c)
-    rec.params = {str(_law(model_by_name(name)).params[0]): c["mu_mean"]}
+    rec.params = {str(law.params[0]): c["mu_mean"]}
     rec.bands = {"mu": (c["mu_min"] - c["mu_mean"], c["mu_max"] - c["mu_mean"])}
     if fit.trace is not None:
         rec.trace = {"time": fit.trace["time"], "mu": fit.trace["mu"] - c["mu_mean"]}
     return rec
 
 
-def _law_record(name: str, fit, grid: fuzzy.Grid) -> AppRecord:
+def _law_record(name: str, law, fit, grid: fuzzy.Grid) -> AppRecord:
     """Law with states: nominal parameters and refits at every grid point of the band."""
     rec = AppRecord(name, int(fit.application), fit.status, fit.reason, coulomb=dict(fit.coulomb))
     rec.params = {k: float(v) for k, v in fit.params.items()}
@@ -168,7 +168,7 @@ def _law_record(name: str, fit, grid: fuzzy.Grid) -> AppRecord:
     lo = np.minimum([rec.bands["mu"][0], rec.bands["T_p"][0]], 0.0)
     hi = np.maximum([rec.bands["mu"][1], rec.bands["T_p"][1]], 0.0)
     shifts = grid.shifts(lo, hi)
-    names = [str(p) for p in _law(model_by_name(name)).params]
+    names = [str(p) for p in law.params]
     order = [list(fit.params).index(k) for k in names]
     others = np.arange(len(grid)) != grid.peak
     out = np.empty((len(grid), len(names)))
@@ -192,7 +192,9 @@ def _failure(name: str, app_id: int, exc: Exception) -> AppRecord:
 def fit_chunk(task: tuple) -> list[AppRecord]:
     """Executor task: fit every model to every application of one chunk.
 
-    ``task = (model_names, applications, alphas, fit_options)``. Laws with states are
+    ``task = (laws, applications, alphas, fit_options)`` with ``laws`` model name ->
+    prepared friction law (:func:`modelgen.identify.fit.prepare`; small, picklable, so a
+    worker needs no symbolic work). Laws with states are
     fitted per application; the Coulomb path takes the smoothed-COF statistics of the
     same fit (identical to fitting the Coulomb law, without smoothing twice). An
     application failed upstream, or whose fit fails or raises, becomes a record with its
@@ -200,15 +202,16 @@ def fit_chunk(task: tuple) -> list[AppRecord]:
     """
     from ..identify.fit import fit_application
 
-    model_names, apps, alphas, fit_options = task
+    laws, apps, alphas, fit_options = task
+    model_names = list(laws)
     grid = fuzzy.Grid(2, alphas)
-    stateful = [n for n in model_names if _law(model_by_name(n)).states]
+    stateful = [n for n in model_names if laws[n].states]
     out = []
     for app in apps:
         fits, errors = {}, {}
         for name in stateful or model_names[:1]:
             try:
-                fits[name] = fit_application(app, _prepared(name), fit_options)
+                fits[name] = fit_application(app, laws[name], fit_options)
             except Exception as exc:  # one bad application must not stop the study
                 errors[name] = exc
         for name in model_names:
@@ -216,7 +219,7 @@ def fit_chunk(task: tuple) -> list[AppRecord]:
                 if name in errors:
                     out.append(_failure(name, app.id, errors[name]))
                 else:
-                    out.append(_law_record(name, fits[name], grid))
+                    out.append(_law_record(name, laws[name], fits[name], grid))
                 continue
             source = next(iter(fits.values()), None)
             if getattr(app, "status", "ok") != "ok":
@@ -224,7 +227,7 @@ def fit_chunk(task: tuple) -> list[AppRecord]:
             elif source is None:
                 out.append(_failure(name, app.id, next(iter(errors.values()))))
             else:
-                out.append(_coulomb_record(name, source))
+                out.append(_coulomb_record(name, laws[name], source))
     return out
 
 
@@ -471,7 +474,8 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
         apps = list(procedure.applications())
         scaling_info = _scaling(procedure, stateful[0], options.backend) if stateful else None
         s = scaling_info["s"] if scaling_info else None
-    tasks = [(tuple(options.models), part, tuple(options.alphas), options.fit_options)
+    laws = {n: _prepared(n) for n in options.models}
+    tasks = [(laws, part, tuple(options.alphas), options.fit_options)
              for part in chunks(apps, options.chunk_size)]
     with stages.stage("identification", total=len(tasks)) as advance:
         parts = executor.map(fit_chunk, tasks, progress=advance)
