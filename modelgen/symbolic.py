@@ -141,7 +141,7 @@ def derive(spec: ModelSpec) -> SymbolicModel:
     contact = {name: expressions.to_sympy(q.tree, ns_mech, vel_of) for name, q in mech.contact.items()}
     contact_sym = {name: _real(name) for name in mech.contact}
     # positive stand-ins for contact quantities declared "> 0" (steady-sliding branch)
-    positive = {name: sp.Symbol(f"{name}__pos", positive=True) for name in _positive_contact(mech)}
+    positive = {name: sp.Symbol(f"{name}__pos", positive=True) for name in _positive_contact(mech, law)}
 
     ns_law = {name: psym[name] for name in law.parameters}
     ns_law.update(dict(zip(law.inputs, inputs)))
@@ -263,9 +263,11 @@ def _contact_coords(contact, coords, velocities) -> set:
     return {c for c in coords if any(expr.subs(rest).has(c) for expr in contact.values())}
 
 
-def _positive_contact(mech) -> list[str]:
-    """Contact quantities Q with a declared condition ``Q > 0``."""
-    return [c.tree[1] for c in mech.validity if c.tree[0] == "name" and c.tree[1] in mech.contact]
+def _positive_contact(mech, law) -> list[str]:
+    """Contact quantities Q with a declared condition ``Q > 0`` (in the mechanics or the law)."""
+    names = [c.tree[1] for c in list(mech.validity) + list(law.validity)
+             if c.tree[0] == "name" and c.tree[1] in mech.contact]
+    return list(dict.fromkeys(names))
 
 
 def _jac(rows: sp.Matrix, cols, n_rows: int) -> sp.Matrix:

@@ -158,3 +158,27 @@ def test_cli_reports_one_line_and_exit_2(files, tmp_path):
     code = main(["docs", str(model), "--out", str(tmp_path / "out")])
     assert code == 2
     assert not sentinel.exists()
+
+
+def test_law_definition_used_before_its_declaration(files):
+    model = files("ostermeyer.toml", 'r = { expression = "F_n*v_r"', 'q = "2*r"\nr = { expression = "F_n*v_r"')
+    message = load_error(model)
+    assert "ostermeyer.toml" in message and "definitions.q" in message
+    assert "'r' is used before its declaration" in message
+
+
+def test_coefficient_naming_an_undeclared_state(files):
+    model = files("ostermeyer.toml", 'coefficient = "mu"', 'coefficient = "mu2"')
+    message = load_error(model)
+    assert "law.coefficient" in message and "unknown name 'mu2'" in message
+
+
+def test_measured_mapping_of_an_unknown_symbol(files):
+    model = files("ostermeyer.toml", 'T_p = "temperature"', 'T_q = "temperature"')
+    assert "measured.T_q" in load_error(model)
+
+
+def test_duplicate_declaration(files):
+    model = files("hoffmann.toml", 'K21 = { expression', 'k1 = "2"\nK21 = { expression')
+    message = load_error(model)
+    assert "definitions.k1" in message and "already declared" in message
