@@ -132,3 +132,26 @@ def test_dask_cluster_matches_in_process(procedure, baseline, tmp_path):
     assert other["provenance"]["executor"]["workers"] == 2
     assert _numbers(other) == _numbers(summary)
     assert text2 == text
+
+
+def test_table_max_re_matches_the_evaluator(baseline):
+    import modelgen
+
+    _, summary, text = baseline
+    rows = [r for r in csv.DictReader(text.splitlines()) if r["status"] == "ok"]
+    coul = [r for r in rows if r["model"] == "hoffmann_coulomb"]
+    ev = modelgen.load_model("hoffmann_coulomb").evaluator("auto")
+    for key, col in (("mu_mean", "max_re_nominal"), ("mu_min", "max_re_min"), ("mu_max", "max_re_max")):
+        mu = np.array([float(r[key]) for r in coul])
+        np.testing.assert_allclose(ev.max_real({"mu": mu}), [float(r[col]) for r in coul], rtol=1e-12)
+    ost = [r for r in rows if r["model"] == "hoffmann_ostermeyer"]
+    ev = modelgen.load_model("hoffmann_ostermeyer").evaluator("auto")
+    names = ("alpha", "beta", "gamma", "delta", "epsilon", "T0")
+    params = {k: np.array([float(r[f"{k}_model"]) for r in ost]) for k in names}
+    np.testing.assert_allclose(ev.max_real(params), [float(r["max_re_nominal"]) for r in ost], rtol=1e-12)
+    s = summary["scaling"]["s"]
+    np.testing.assert_allclose(params["beta"], s * np.array([float(r["beta"]) for r in ost]), rtol=1e-12)
+    np.testing.assert_allclose(params["alpha"], np.array([float(r["alpha"]) for r in ost]) / s, rtol=1e-12)
+    # P(stable) nominal of the summary is the fraction of negative nominal max Re in the table
+    assert summary["results"]["hoffmann_ostermeyer"]["p_stable"]["nominal"] == pytest.approx(
+        np.mean([float(r["max_re_nominal"]) < 0 for r in ost]))
