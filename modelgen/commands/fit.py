@@ -14,8 +14,8 @@ import click
               help="Output directory; parameters.csv is written there.")
 @click.option("--columns", default=None, metavar="NAME=COLUMN,...",
               help="Map documented column names to the file's, e.g. mu=COF,temperature=T_disc.")
-@click.option("--jobs", type=int, default=0, show_default=True,
-              help="Worker processes (0: one per CPU, 1: in this process).")
+@click.option("--jobs", type=int, default=1, show_default=True,
+              help="Worker processes (1: in this process; 0: one per CPU).")
 @click.option("--refine", is_flag=True, help="Refine each fit by output error (simulate and match).")
 @click.option("--alpha-mu", type=float, default=None, help="TVR weight for the COF, s^2.")
 @click.option("--alpha-T", "alpha_T", type=float, default=None, help="TVR weight for the temperature, s^2.")

@@ -445,19 +445,35 @@ def _output_error(prepared: PreparedLaw, p0, x0, inputs, dt, values):
                   "output_error_nfev": int(res.nfev)}
 
 
-def fit_procedure(procedure, law, executor=None, options=None) -> list[ApplicationFit]:
+def _fit_chunk(apps: list, law, options) -> list[ApplicationFit]:
+    """Fit consecutive applications in one task (amortises sending the law to a worker)."""
+    prepared = prepare(law)
+    return [fit_application(app, prepared, options) for app in apps]
+
+
+def fit_procedure(procedure, law, executor=None, options=None, chunk_size: int = 16) -> list[ApplicationFit]:
     """Fit every application of a ``Procedure`` (in id order) -> list of :class:`ApplicationFit`.
 
     ``executor``: anything with ``map(fn, items)`` returning results in order
-    (:mod:`modelgen.uq.executor`); ``None`` runs in this process.  The law is prepared once
-    and travels with each task; no state is shared between tasks.
+    (:mod:`modelgen.uq.executor`); ``None`` runs in this process.  Tasks are chunks of
+    ``chunk_size`` consecutive applications; the prepared law travels with each task and
+    no state is shared between tasks.
     """
     prepared = prepare(law)
-    task = functools.partial(fit_application, law=prepared, options=FitOptions.coerce(options))
+    opts = FitOptions.coerce(options)
     apps = procedure.applications()
     if executor is None:
-        return [task(app) for app in apps]
-    return list(executor.map(task, apps))
+        return [fit_application(app, prepared, opts) for app in apps]
+    task = functools.partial(_fit_chunk, law=prepared, options=opts)
+    batches, batch = [], []
+    for app in apps:
+        batch.append(app)
+        if len(batch) == chunk_size:
+            batches.append(batch)
+            batch = []
+    if batch:
+        batches.append(batch)
+    return [fit for part in executor.map(task, batches) for fit in part]
 
 
 def parameter_rows(fits: list[ApplicationFit]) -> list[dict]:
