@@ -187,7 +187,16 @@ def test_non_uniform_sampling(tmp_path):
     time = table()["time"].copy()
     time[400] += 0.003
     got, _ = reasons(write(tmp_path / "jit.csv", table(time=time)))
-    assert got[2][0] == "failed" and "sampling not uniform at row 401" in got[2][1]
+    assert got[2][0] == "failed"
+    assert "sampling not uniform: sample times off the uniform grid by 0.00299 s (0.3 steps) at row 401" in got[2][1]
+
+
+def test_rounded_time_stamps_are_uniform(tmp_path):
+    """300 Hz stamped to the millisecond: steps of 3 and 4 ms, still one uniform grid."""
+    time = np.round(np.arange(3 * N) / 300.0 + 1000.0, 3)
+    got, proc = reasons(write(tmp_path / "ms.csv", table(time=time)))
+    assert all(v == ("ok", "") for v in got.values())
+    assert proc.index[0].rate_hz == pytest.approx(300.0, rel=1e-3)
 
 
 def test_too_short(tmp_path):

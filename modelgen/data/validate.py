@@ -13,8 +13,9 @@ import numpy as np
 MIN_SAMPLES = 100
 #: a time step longer than this many median steps is a gap
 GAP_FACTOR = 1.5
-#: relative deviation of a time step from the median that still counts as uniform
-JITTER = 0.05
+#: sample times may deviate from the fitted uniform grid by this fraction of a step
+#: (covers time stamps rounded to a resolution of up to half a step)
+GRID_TOLERANCE = 0.25
 #: physically possible coefficient of friction
 MU_RANGE = (0.0, 2.0)
 #: absolute zero, °C
@@ -48,6 +49,16 @@ def sampling_step(time: np.ndarray) -> float:
     return float(np.median(np.diff(time)))
 
 
+def grid_deviation(time: np.ndarray) -> tuple[int, float, float]:
+    """Least-squares uniform grid t0 + k*h through time (n,): (index of the largest
+    deviation, that deviation in s, fitted step h in s)."""
+    k = np.arange(len(time), dtype=np.float64)
+    h, t0 = np.polyfit(k, time - time[0], 1)
+    resid = np.abs(time - time[0] - t0 - h * k)
+    i = int(np.argmax(resid))
+    return i, float(resid[i]), float(h)
+
+
 def _time_problems(time: np.ndarray, first_row: int) -> list[str]:
     dt = np.diff(time)
     problems = []
@@ -68,11 +79,11 @@ def _time_problems(time: np.ndarray, first_row: int) -> list[str]:
         k = gaps[0] + 1
         problems.append(f"gap of {dt[gaps[0]]:.6g} s (sampling step {h:.6g} s) before "
                         f"{_where(first_row, k, time)} ({gaps.size} gap(s))")
-    jitter = np.flatnonzero((dt > 0) & (dt <= GAP_FACTOR * h) & (np.abs(dt - h) > JITTER * h))
-    if jitter.size:
-        k = jitter[0] + 1
-        problems.append(f"sampling not uniform at {_where(first_row, k, time)}: step "
-                        f"{dt[jitter[0]]:.6g} s vs {h:.6g} s ({jitter.size} step(s))")
+    if not problems:
+        k, dev, h_fit = grid_deviation(time)
+        if dev > GRID_TOLERANCE * h_fit:
+            problems.append(f"sampling not uniform: sample times off the uniform grid by "
+                            f"{dev:.3g} s ({dev / h_fit:.2g} steps) at {_where(first_row, k, time)}")
     return problems
 
 
@@ -115,6 +126,9 @@ def check_application(arrays: dict, first_row: int) -> tuple[str, str, float]:
     if finite_time and n >= 2:
         problems += _time_problems(time, first_row)
     problems += _range_problems(arrays, first_row)
-    h = sampling_step(time[np.isfinite(time)])
+    if not problems and n >= 2:
+        h = grid_deviation(time)[2]   # clean: the fitted step, robust to rounded stamps
+    else:
+        h = sampling_step(time[np.isfinite(time)])
     rate = 1.0 / h if h > 0 else float("nan")
     return ("failed" if problems else "ok"), "; ".join(problems), rate
