@@ -213,32 +213,24 @@ def _simplify_zero(tree):
     return tree
 
 
+def _collect(tree, kind: str) -> set[str]:
+    """The names carried by every node of ``kind`` ("name" or "dot") in a tree."""
+    if tree[0] == kind:
+        return {tree[1]}
+    if tree[0] in ("num", "name", "dot"):
+        return set()
+    children = tree[2] if tree[0] == "call" else tree[1:]
+    return set().union(*(_collect(child, kind) for child in children))
+
+
 def names_in(tree) -> set[str]:
     """Every ``name`` (not ``dot``) referenced by a tree."""
-    kind = tree[0]
-    if kind == "name":
-        return {tree[1]}
-    if kind in ("num", "dot"):
-        return set()
-    if kind == "neg":
-        return names_in(tree[1])
-    if kind == "call":
-        return set().union(*(names_in(arg) for arg in tree[2]))
-    return names_in(tree[1]) | names_in(tree[2])
+    return _collect(tree, "name")
 
 
 def dots_in(tree) -> set[str]:
     """Coordinates whose velocity ``dot(x)`` a tree references."""
-    kind = tree[0]
-    if kind == "dot":
-        return {tree[1]}
-    if kind in ("num", "name"):
-        return set()
-    if kind == "neg":
-        return dots_in(tree[1])
-    if kind == "call":
-        return set().union(*(dots_in(arg) for arg in tree[2]))
-    return dots_in(tree[1]) | dots_in(tree[2])
+    return _collect(tree, "dot")
 
 
 def to_sympy(tree, namespace: Mapping, velocities: Mapping | None = None):

@@ -97,3 +97,13 @@ def test_editing_a_file_changes_the_hash(user_model):
     after = modelgen.load_model(user_model)
     assert after.spec.hash != before
     assert after.parameters["b"] == 0.06
+
+
+def test_docs_page_of_a_fallback_model(user_model):
+    from modelgen.commands.docs import paper_comparison, render_docs
+
+    model = modelgen.load_model(user_model)
+    text = render_docs(model)
+    assert "No closed form" in text and "numeric (Newton)" in text
+    assert "\\tanh" in text
+    assert [row["eq"] for row in paper_comparison(model)] == ["4"]

@@ -404,24 +404,20 @@ def paper_comparison(model) -> list[dict]:
     rows.append({"eq": "14", "derived": "$\\mu_0 = \\gamma T_{p,0} / (\\beta + r)$",
                  "status": "agrees" if close(num(ga * Tp0 / (be + r)), num(mu0)) else "differs",
                  "why": "$\\dot \\mu = 0$"})
-    rows.append({
-        "eq": "15",
-        "derived": "$A = -\\dfrac{(K_{12} - K_{11}K_{22}/K_{12})\\beta + k_2\\gamma T_0 + (K_{11}/K_{12})\\, m g k_2 "
-                   "v_{belt}}{v_{belt} k_2 (k_2\\gamma\\varepsilon + K_{12} - K_{11}K_{22}/K_{12})}$",
-        "status": "differs" if poly_ok and not close(num(A_paper), num(A_ours)) else
-                  ("agrees" if poly_ok else "not checked"),
-        "why": f"signs: the $\\beta$ and $T_0$ terms carry the opposite sign of the $m g$ term "
-               f"(derived {num(A_ours).real:.5f}, printed {num(A_paper).real:.5f} at the defaults); "
-               "derived from $x_{2,0}^2 + A x_{2,0} + B = 0$ = the polynomial above divided by $a_2$"})
-    rows.append({
-        "eq": "16",
-        "derived": "$B = \\dfrac{(K_{11}/K_{12})\\, m g \\beta}{v_{belt} k_2 (k_2\\gamma\\varepsilon + K_{12} - "
-                   "K_{11}K_{22}/K_{12})}$",
-        "status": "differs" if poly_ok and not close(num(B_paper), num(B_ours)) else
-                  ("agrees" if poly_ok else "not checked"),
-        "why": f"$K_{{11}}$ where the paper prints $K_{{22}}$ (derived {num(B_ours).real:.5f}, printed "
-               f"{num(B_paper).real:.5f} at the defaults); the constant term comes from the tangential "
-               "equation $K_{11}x_{1,0} + K_{12}x_{2,0} + F_{r,0} = 0$"})
+    denominator = "v_{belt} k_2 (k_2\\gamma\\varepsilon + K_{12} - K_{11}K_{22}/K_{12})"
+    normalised = [
+        ("15", "A", "-\\dfrac{(K_{12} - K_{11}K_{22}/K_{12})\\beta + k_2\\gamma T_0 + (K_{11}/K_{12})\\, m g k_2 "
+                    "v_{belt}}{" + denominator + "}", A_ours, A_paper,
+         "signs: the $\\beta$ and $T_0$ terms carry the opposite sign of the $m g$ term"),
+        ("16", "B", "\\dfrac{(K_{11}/K_{12})\\, m g \\beta}{" + denominator + "}", B_ours, B_paper,
+         "$K_{11}$ where the paper prints $K_{22}$: the constant term comes from the tangential equation "
+         "$K_{11}x_{1,0} + K_{12}x_{2,0} + F_{r,0} = 0$"),
+    ]
+    for number, name, formula, ours, paper, why in normalised:
+        status = "not checked" if not poly_ok else "agrees" if close(num(paper), num(ours)) else "differs"
+        rows.append({"eq": number, "derived": f"${name} = {formula}$", "status": status,
+                     "why": f"{why} (derived {num(ours).real:.5f}, printed {num(paper).real:.5f} at the defaults); "
+                            "$x_{2,0}^2 + A x_{2,0} + B = 0$ is the polynomial above divided by $a_2$"})
     r_ours = sym.contact.get("F_n", 0) * sym.contact.get("v_r", 0)
     r_ours = sp.sympify(r_ours).subs(sym.at_equilibrium())
     rows.append({"eq": "17", "derived": f"$r = F_n v_r = {tex(r_ours)}$",
