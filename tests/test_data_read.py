@@ -98,3 +98,9 @@ def test_applications_span_batches(tmp_path, monkeypatch):
     apps = list(open_procedure(path).applications())
     assert [a.n_samples for a in apps] == [500] * 4
     np.testing.assert_array_equal(apps[3].temperature, ref.measured["temperature"][3])
+
+
+def test_arrays_are_owned_and_writable(written):
+    app = next(open_procedure(written).applications())
+    assert app.mu.flags.writeable and app.mu.flags.owndata and app.mu.dtype == np.float64
+    app.mu -= app.mu.mean()  # consumers may work in place

@@ -322,8 +322,9 @@ def iter_runs(path: Path, fmt: str, mapping: dict[str, str]) -> Iterator[tuple[i
 
 
 def _concat(parts: list[dict]) -> dict:
+    """One application's arrays, owned and writable (not views into a read-only batch)."""
     if len(parts) == 1:
-        return {k: np.ascontiguousarray(v) for k, v in parts[0].items()}
+        return {k: np.array(v, dtype=np.float64) for k, v in parts[0].items()}
     return {name: np.concatenate([p[name] for p in parts]) for name in SIGNALS}
 
 
