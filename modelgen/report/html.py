@@ -28,29 +28,30 @@ class FigureItem:
         return "data:image/png;base64," + base64.b64encode(self.png).decode("ascii")
 
 
-def _pct(value, digits: int = 1) -> str:
+def _as_float(value) -> float | None:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        return "–"
-    return "–" if v != v else f"{100.0 * v:.{digits}f} %"
+        return None
+    return None if v != v else v
+
+
+def _pct(value, digits: int = 1) -> str:
+    """A probability in per cent ("–" for a missing value)."""
+    v = _as_float(value)
+    return "–" if v is None else f"{100.0 * v:.{digits}f} %"
 
 
 def _pp(value, digits: int = 1) -> str:
     """A difference of probabilities in percentage points."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        return "–"
-    return "–" if v != v else f"{100.0 * v:.{digits}f} percentage points"
+    v = _as_float(value)
+    return "–" if v is None else f"{100.0 * v:.{digits}f} percentage points"
 
 
 def _num(value, digits: int = 4) -> str:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        return str(value)
-    return "–" if v != v else f"{v:.{digits}g}"
+    """A number with ``digits`` significant digits ("–" for a missing value)."""
+    v = _as_float(value)
+    return "–" if v is None else f"{v:.{digits}g}"
 
 
 def environment() -> jinja2.Environment:

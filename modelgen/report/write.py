@@ -21,7 +21,8 @@ _TAIL_COLUMNS = ["max_re_nominal", "max_re_min", "max_re_max", "stable_nominal"]
 
 
 def _clean(obj):
-    """JSON-safe copy: NaN/inf -> None, numpy scalars -> Python numbers, tuples -> lists."""
+    """JSON-safe copy: NaN/inf -> None, numpy scalars -> Python numbers, tuples -> lists,
+    anything else (paths, ...) -> its text."""
     if isinstance(obj, dict):
         return {str(k): _clean(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -35,7 +36,9 @@ def _clean(obj):
     if isinstance(obj, (float, np.floating)):
         v = float(obj)
         return v if math.isfinite(v) else None
-    return obj
+    if obj is None or isinstance(obj, (str, int)):
+        return obj
+    return str(obj)
 
 
 def summary_json(summary: dict) -> str:

@@ -23,7 +23,6 @@ Application-level work (identification, refits) and Monte Carlo chunks go throug
 from __future__ import annotations
 
 import math
-import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -32,6 +31,7 @@ import numpy as np
 from . import bootstrap, cdf, fuzzy
 from .executor import Executor, chunks
 from .progress import Stages
+from .tasks import AppRecord, evaluator_for, fit_chunk, law_of, mc_chunk, model_by_name, prepared_law
 
 DEFAULT_MODELS = ("hoffmann_coulomb", "hoffmann_ostermeyer")
 MC_CHUNK = 20000
@@ -54,28 +54,6 @@ class StudyOptions:
     backend: str = "auto"
     example_application: int | None = None
     fit_options: dict | None = None
-
-
-@dataclass
-class AppRecord:
-    """Worker output for one (model, application); picklable, no model objects inside.
-
-    ``params``: law parameters in tribometer units; ``grid_params`` (P, n_law): refits at
-    the grid points of the band (the peak row holds the nominal fit) or None for laws
-    without states; ``coulomb``: mean/min/max of the smoothed measured COF; ``bands``:
-    bias band (lo, hi) per signal relative to the fitted law; ``trace``: downsampled bias
-    series {"time" s, "mu", "T_p" °C} for the bias figures, or None.
-    """
-
-    model: str
-    application: int
-    status: str
-    reason: str
-    params: dict = field(default_factory=dict)
-    grid_params: np.ndarray | None = None
-    coulomb: dict = field(default_factory=dict)
-    bands: dict = field(default_factory=dict)
-    trace: dict | None = None
 
 
 @dataclass
@@ -114,158 +92,16 @@ class StudyResult:
     application_ids: np.ndarray
 
 
-# ----------------------------------------------------------------------------- workers
-_MODEL_CACHE: dict = {}
-
-
-def model_by_name(name: str):
-    if name not in _MODEL_CACHE:
-        from ..model import load_model
-
-        _MODEL_CACHE[name] = load_model(name)
-    return _MODEL_CACHE[name]
-
-
-def _law(model):
-    return model.symbolic.friction_law
-
-
-_PREPARED: dict = {}
-
-
-def _prepared(name: str):
-    """The model's friction law prepared for fitting (library, simulator), once per process."""
-    if name not in _PREPARED:
-        from ..identify.fit import prepare
-
-        _PREPARED[name] = prepare(_law(model_by_name(name)))
-    return _PREPARED[name]
-
-
-def _coulomb_record(name: str, law, fit) -> AppRecord:
-    """Coulomb path from a fit's smoothed-COF statistics: the constant COF is the mean."""
-    rec = AppRecord(name, int(fit.application), "ok", "")
-    c = fit.coulomb
-    if not c or not all(np.isfinite([c.get("mu_mean"), c.get("mu_min"), c.get("mu_max")])):
-        rec.status, rec.reason = "failed", fit.reason or "no usable COF samples"
-        return rec
-    rec.coulomb = dict(c)
-    rec.params = {str(law.params[0]): c["mu_mean"]}
-    rec.bands = {"mu": (c["mu_min"] - c["mu_mean"], c["mu_max"] - c["mu_mean"])}
-    if fit.trace is not None:
-        rec.trace = {"time": fit.trace["time"], "mu": fit.trace["mu"] - c["mu_mean"]}
-    return rec
-
-
-def _law_record(name: str, law, fit, grid: fuzzy.Grid) -> AppRecord:
-    """Law with states: nominal parameters and refits at every grid point of the band."""
-    rec = AppRecord(name, int(fit.application), fit.status, fit.reason, coulomb=dict(fit.coulomb))
-    rec.params = {k: float(v) for k, v in fit.params.items()}
-    if fit.status != "ok":
-        rec.reason = rec.reason or "identification failed"
-        return rec
-    rec.bands = {"mu": tuple(map(float, fit.mu_band)), "T_p": tuple(map(float, fit.T_band))}
-    lo = np.minimum([rec.bands["mu"][0], rec.bands["T_p"][0]], 0.0)
-    hi = np.maximum([rec.bands["mu"][1], rec.bands["T_p"][1]], 0.0)
-    shifts = grid.shifts(lo, hi)
-    names = [str(p) for p in law.params]
-    order = [list(fit.params).index(k) for k in names]
-    others = np.arange(len(grid)) != grid.peak
-    out = np.empty((len(grid), len(names)))
-    out[grid.peak] = [rec.params[k] for k in names]
-    out[others] = np.asarray(fit.refit(shifts[others]), dtype=np.float64)[:, order]
-    rec.grid_params = out
-    if fit.trace is not None:
-        t = fit.trace
-        rec.trace = {"time": t["time"], "mu": t["mu"] - t["mu_sim"]}
-        if "T" in t:
-            rec.trace["T_p"] = t["T"] - t["T_sim"]
-    return rec
-
-
-def _failure(name: str, app_id: int, exc: Exception) -> AppRecord:
-    last = traceback.extract_tb(exc.__traceback__)[-1]
-    return AppRecord(name, int(app_id), "failed",
-                     f"{type(exc).__name__}: {exc} ({Path(last.filename).name}:{last.lineno})")
-
-
-def fit_chunk(task: tuple) -> list[AppRecord]:
-    """Executor task: fit every model to every application of one chunk.
-
-    ``task = (laws, applications, alphas, fit_options)`` with ``laws`` model name ->
-    prepared friction law (:func:`modelgen.identify.fit.prepare`; small, picklable, so a
-    worker needs no symbolic work). Laws with states are
-    fitted per application; the Coulomb path takes the smoothed-COF statistics of the
-    same fit (identical to fitting the Coulomb law, without smoothing twice). An
-    application failed upstream, or whose fit fails or raises, becomes a record with its
-    status and reason.
-    """
-    from ..identify.fit import fit_application
-
-    laws, apps, alphas, fit_options = task
-    model_names = list(laws)
-    grid = fuzzy.Grid(2, alphas)
-    stateful = [n for n in model_names if laws[n].states]
-    out = []
-    for app in apps:
-        fits, errors = {}, {}
-        for name in stateful or model_names[:1]:
-            try:
-                fits[name] = fit_application(app, laws[name], fit_options)
-            except Exception as exc:  # one bad application must not stop the study
-                errors[name] = exc
-        for name in model_names:
-            if name in stateful:
-                if name in errors:
-                    out.append(_failure(name, app.id, errors[name]))
-                else:
-                    out.append(_law_record(name, laws[name], fits[name], grid))
-                continue
-            source = next(iter(fits.values()), None)
-            if getattr(app, "status", "ok") != "ok":
-                out.append(AppRecord(name, int(app.id), "failed", app.reason or "failed upstream"))
-            elif source is None:
-                out.append(_failure(name, app.id, next(iter(errors.values()))))
-            else:
-                out.append(_coulomb_record(name, laws[name], source))
-    return out
-
-
-def mc_chunk(task: tuple) -> np.ndarray:
-    """Executor task: max Re (n,) of ``n`` parameter sets drawn from a fitted joint normal.
-
-    ``task = (model_name, backend, names, mean, cov, log_mask, n, seed_words)``; sets are
-    drawn in the transformed space (log where ``log_mask``) and mapped back (model units).
-    """
-    model_name, backend, names, mean, cov, log_mask, n, seed_words = task
-    rng = np.random.default_rng(np.random.SeedSequence(list(seed_words)))
-    z = rng.multivariate_normal(mean, cov, size=int(n), method="cholesky")
-    z[:, log_mask] = np.exp(z[:, log_mask])
-    ev = _evaluator(model_name, backend)
-    return np.asarray(ev.max_real({k: z[:, j] for j, k in enumerate(names)}), dtype=np.float64)
-
-
-_EV_CACHE: dict = {}
-
-
-def _evaluator(model_name: str, backend: str):
-    key = (model_name, backend)
-    if key not in _EV_CACHE:
-        _EV_CACHE[key] = model_by_name(model_name).evaluator(backend=backend)
-    return _EV_CACHE[key]
-
-
-# ----------------------------------------------------------------------------- analysis
 def label_of(model) -> str:
     """Display label: the friction law's name, capitalised (e.g. "Coulomb")."""
-    name = getattr(_law(model), "name", model.name)
+    name = getattr(law_of(model), "name", model.name)
     return str(name).replace("_", " ").title()
 
 
 def reference_power(model_name: str, backend: str) -> float:
     """|F_n0 * v_belt| of the model's equilibrium at its default parameters (model units)."""
     model = model_by_name(model_name)
-    ev = _evaluator(model_name, backend)
+    ev = evaluator_for(model_name, backend)
     eq = ev.equilibrium({})
     p = model.parameters
     f_n0 = -p["k2"] * float(np.asarray(eq["x2"]).ravel()[0])
@@ -274,7 +110,7 @@ def reference_power(model_name: str, backend: str) -> float:
 
 def _model_units(model_name: str, params: dict, s: float) -> dict:
     """Law parameters name -> (N,) from tribometer to model units (scale factor ``s``)."""
-    if not _law(model_by_name(model_name)).states:
+    if not law_of(model_by_name(model_name)).states:
         return dict(params)
     from ..data import scaling
 
@@ -286,19 +122,19 @@ def _max_real(model_name: str, backend: str, params: dict) -> np.ndarray:
     n = len(next(iter(params.values())))
     if n == 0:
         return np.empty(0)
-    ev = _evaluator(model_name, backend)
+    ev = evaluator_for(model_name, backend)
     return np.asarray(ev.max_real(params), dtype=np.float64).reshape(n)
 
 
 def _validity_reasons(model_name: str, backend: str, params: dict) -> np.ndarray:
-    ev = _evaluator(model_name, backend)
+    ev = evaluator_for(model_name, backend)
     _, reason = ev.validity(params)
     return np.asarray(reason, dtype=object)
 
 
 def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s: float | None) -> ModelStudy:
     model = model_by_name(name)
-    law = _law(model)
+    law = law_of(model)
     names = tuple(str(p) for p in law.params)
     dim = 2 if law.states else 1
     grid = fuzzy.Grid(dim, opts.alphas)
@@ -464,8 +300,8 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
     with stages.stage("models"):
         models = {n: model_by_name(n) for n in options.models}
         for n in options.models:
-            _evaluator(n, options.backend)
-        stateful = [n for n, m in models.items() if _law(m).states]
+            evaluator_for(n, options.backend)
+        stateful = [n for n, m in models.items() if law_of(m).states]
     with stages.stage("data"):
         from ..data import default_procedure, open_procedure
 
@@ -474,7 +310,7 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
         apps = list(procedure.applications())
         scaling_info = _scaling(procedure, stateful[0], options.backend) if stateful else None
         s = scaling_info["s"] if scaling_info else None
-    laws = {n: _prepared(n) for n in options.models}
+    laws = {n: prepared_law(n) for n in options.models}
     tasks = [(laws, part, tuple(options.alphas), options.fit_options)
              for part in chunks(apps, options.chunk_size)]
     with stages.stage("identification", total=len(tasks)) as advance:
@@ -517,7 +353,7 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
         "data": {"path": str(path), "name": path.name, "sha256": procedure.sha256,
                  "n_applications": len(apps),
                  "n_failed_upstream": int(sum(getattr(a, "status", "ok") != "ok" for a in apps)),
-                 "info": _jsonable(info)},
+                 "info": info},
         "scaling": scaling_info,
         "provenance": {
             "models": {n: {"files": [str(Path(f).name) for f in m.spec.files], "sha256": m.spec.hash}
@@ -527,7 +363,7 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
             "options": {"alphas": [float(a) for a in fuzzy.check_alphas(options.alphas)],
                         "n_boot": options.n_boot, "ci_level": options.ci_level, "mc": options.mc,
                         "chunk_size": options.chunk_size, "backend": options.backend},
-            "evaluators": {n: str(getattr(_evaluator(n, options.backend), "backend", options.backend))
+            "evaluators": {n: str(getattr(evaluator_for(n, options.backend), "backend", options.backend))
                            for n in options.models},
             "executor": executor.describe(),
             "timings": stages.timings,
@@ -550,21 +386,6 @@ def _scaling(procedure, model_name: str, backend: str) -> dict:
                            f"tribometer friction power); alpha/s, s·beta, s·gamma, epsilon/s, delta and T0 "
                            f"unchanged."}
 
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.floating,)):
-        return float(obj)
-    if isinstance(obj, (str, int, float, bool)) or obj is None:
-        return obj
-    return str(obj)
 
 
 def _example(apps, studies: dict[str, ModelStudy], opts: StudyOptions) -> dict:
