@@ -43,6 +43,8 @@ FUNCTIONS: dict[str, tuple[str, int | None]] = {
     "max": ("Max", None),
 }
 
+MAX_EXPONENT = 100
+
 _BINARY = {ast.Add: "add", ast.Sub: "sub", ast.Mult: "mul", ast.Div: "div", ast.Pow: "pow"}
 _HINTS = {ast.BitXor: " (use ** for powers)", ast.FloorDiv: " (use /)", ast.Mod: ""}
 _COMPARE = {ast.Gt: ">", ast.Lt: "<", ast.GtE: ">=", ast.LtE: "<="}
@@ -106,7 +108,11 @@ class _Walker:
 
     def _UnaryOp(self, node: ast.UnaryOp):
         if isinstance(node.op, ast.USub):
-            return ("neg", self.walk(node.operand))
+            operand = self.walk(node.operand)
+            if operand[0] == "num":
+                text = operand[1]
+                return ("num", text[1:] if text.startswith("-") else "-" + text)
+            return ("neg", operand)
         if isinstance(node.op, ast.UAdd):
             return self.walk(node.operand)
         raise _Refuse(f"operator {type(node.op).__name__} is not allowed", node)
@@ -115,7 +121,20 @@ class _Walker:
         op = _BINARY.get(type(node.op))
         if op is None:
             raise _Refuse(f"operator {type(node.op).__name__} is not allowed{_HINTS.get(type(node.op), '')}", node)
-        return (op, self.walk(node.left), self.walk(node.right))
+        left, right = self.walk(node.left), self.walk(node.right)
+        if op == "pow" and right[0] == "num":
+            exponent = float(right[1])
+            if abs(exponent) > MAX_EXPONENT:
+                raise _Refuse(f"numeric exponent larger than {MAX_EXPONENT} is not allowed", node)
+            if left[0] == "num":  # fold, so that 9**9**9 cannot make sympy build a huge integer
+                try:
+                    value = float(left[1]) ** exponent
+                except (OverflowError, ZeroDivisionError):
+                    raise _Refuse("number out of range", node) from None
+                if isinstance(value, complex) or value != value or abs(value) > 1e300:
+                    raise _Refuse("number out of range", node)
+                return ("num", repr(int(value)) if value.is_integer() and abs(value) < 2**53 else repr(value))
+        return (op, left, right)
 
     def _Call(self, node: ast.Call):
         if not isinstance(node.func, ast.Name):

@@ -20,6 +20,7 @@ imported here, so loading a model is fast.
 from __future__ import annotations
 
 import hashlib
+import keyword
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -28,7 +29,7 @@ from pathlib import Path
 from . import expressions
 from .errors import ModelFileError
 
-_IDENT_HINT = "a name of letters, digits and '_' not starting with a digit or '__'"
+_IDENT_HINT = "letters, digits and '_', not starting with a digit or '_', not a Python keyword"
 
 
 @dataclass(frozen=True)
@@ -197,7 +198,8 @@ class _File:
         return value
 
     def ident(self, name: str, where: str) -> str:
-        if not (name.isidentifier() and not name.startswith("__")) or name in expressions.FUNCTIONS or name == "dot":
+        if (not name.isidentifier() or name.startswith("_") or keyword.iskeyword(name)
+                or name in expressions.FUNCTIONS or name == "dot"):
             raise self.fail(where, f"{name!r} is not a usable name ({_IDENT_HINT}, not a function name)")
         return name
 

@@ -182,3 +182,20 @@ def test_duplicate_declaration(files):
     model = files("hoffmann.toml", 'K21 = { expression', 'k1 = "2"\nK21 = { expression')
     message = load_error(model)
     assert "definitions.k1" in message and "already declared" in message
+
+
+def test_huge_constant_powers_are_refused_before_sympy_sees_them():
+    for text in ("9**9**9", "k1**1000", "2**-(10**9)", "1e200**2"):
+        with pytest.raises(ModelFileError) as info:
+            parse(text, source="f.toml", key="definitions.K", names={"k1"})
+        assert "definitions.K" in str(info.value)
+    assert parse("2**3*k1", source="f", key="k", names={"k1"}) == ("mul", ("num", "8"), ("name", "k1"))
+
+
+def test_keyword_and_underscore_names_are_refused(files):
+    model = files("ostermeyer.toml", "T0 = { default", "_x = { default = 1.0, unit = \"\", description = \"\" }\nT0 = { default")
+    assert "'_x' is not a usable name" in load_error(model)
+    files("ostermeyer.toml", "_x = ", "x_ = ")
+    model = files("hoffmann.toml", "k1 = { default = 17.5", "lambda = { default = 1.0, unit = \"\", description = \"\" }\n"
+                  "k1 = { default = 17.5")
+    assert "'lambda' is not a usable name" in load_error(model)
