@@ -141,3 +141,16 @@ def test_coupling_dictionary_names_and_shapes(ostermeyer, coulomb):
     k2 = [s for s in ostermeyer.symbolic.params if str(s) == "k2"][0]
     assert sp.simplify(c["df_x_dmu"][0] + k2 * x2_0) == 0  # friction force on x1 is mu*F_n = -mu*k2*x2
     assert coulomb.symbolic.coupling["df_mu_dx"].shape == (0, 2)
+
+
+def test_backends(coulomb):
+    from modelgen.errors import UserError
+    from modelgen.reference import ReferenceEvaluator
+
+    assert isinstance(coulomb.evaluator("reference"), ReferenceEvaluator)
+    with pytest.raises(UserError, match="unknown backend"):
+        coulomb.evaluator("fortran")
+    auto = coulomb.evaluator("auto")
+    mu = np.linspace(0.2, 0.6, 9)
+    np.testing.assert_allclose(auto.max_real({"mu": mu}), coulomb.evaluator("reference").max_real({"mu": mu}),
+                               rtol=1e-9, atol=1e-12)

@@ -265,6 +265,10 @@ def _context(model) -> dict:
         "validity": validity,
         "equilibrium_values": eq_values,
         "x_vector": tex(sp.Matrix(sym.mad_coords)),
+        "xd_vector": r"\begin{bmatrix}" + r"\\".join(rf"\dot{{{latex_name(str(x))}}}" for x in sym.mad_coords)
+                     + r"\end{bmatrix}",
+        "xdd_vector": r"\begin{bmatrix}" + r"\\".join(rf"\ddot{{{latex_name(str(x))}}}" for x in sym.mad_coords)
+                      + r"\end{bmatrix}",
         "row_meaning": "; ".join(mad_row(i) for i in range(len(sym.mad_coords))),
         "M": tex(sym.M), "D": tex(sym.D), "K": tex(sym.K), "A": tex(sym.A),
         "coupling": coupling, "eigenvalues": eigen,
