@@ -67,7 +67,7 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, mc, alphas
     with stages.stage("report"):
         from ..uq.study import model_by_name
 
-        equations = {n: model_equations(model_by_name(n)) for n in names}
+        equations = {n: model_equations(model_by_name(n)) for n in result.models}
         result.summary["provenance"]["timings"] = stages.timings
         write_outputs(result, out_dir, equations)
     stages.timings["total"] = stages.total()

@@ -23,7 +23,7 @@ Application-level work (identification, refits) and Monte Carlo chunks go throug
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -78,6 +78,7 @@ class ModelStudy:
     upper: np.ndarray
     params_model: dict
     summary: dict = field(default_factory=dict)
+    source: str = ""
 
 
 @dataclass
@@ -234,7 +235,7 @@ def _monte_carlo(ms: ModelStudy, opts: StudyOptions, executor: Executor, model_i
     mean = Z.mean(axis=0)
     cov = np.atleast_2d(np.cov(Z, rowvar=False)) if Z.shape[0] > 1 else np.zeros((Z.shape[1],) * 2)
     sizes = [MC_CHUNK] * (opts.mc // MC_CHUNK) + ([opts.mc % MC_CHUNK] if opts.mc % MC_CHUNK else [])
-    tasks = [(ms.name, opts.backend, ms.parameter_names, mean, cov, log_mask, size,
+    tasks = [(ms.source or ms.name, opts.backend, ms.parameter_names, mean, cov, log_mask, size,
               (int(opts.seed), 0x3C, model_index, k)) for k, size in enumerate(sizes)]
     with stages.stage(f"monte carlo {ms.label}", total=len(tasks)) as advance:
         parts = executor.map(mc_chunk, tasks, progress=advance)
@@ -298,6 +299,12 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
     stages = stages or Stages(quiet=True)
     executor = executor or Executor()
     with stages.stage("models"):
+        sources = {model_by_name(given).name: str(given) for given in options.models}
+        if len(sources) < len(options.models):
+            from ..errors import UserError
+
+            raise UserError("--models names the same model twice")
+        options = replace(options, models=tuple(sources))
         models = {n: model_by_name(n) for n in options.models}
         for n in options.models:
             evaluator_for(n, options.backend)
@@ -321,6 +328,8 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
             by_model[rec.model].append(rec)
     with stages.stage("stability"):
         studies = {n: _analyse(n, by_model[n], options, s) for n in options.models}
+        for n, ms in studies.items():
+            ms.source = sources[n]
     for n, ms in studies.items():
         if not np.isfinite(ms.nominal).any():
             reasons = sorted({r.reason for r in ms.records})[:3]

@@ -42,11 +42,14 @@ _MODEL_CACHE: dict = {}
 
 
 def model_by_name(name: str):
-    """The loaded model (shipped name or path), once per process."""
+    """The loaded model (shipped name or path), once per process; also cached under its
+    model name, so a model given by path is found by name afterwards."""
     if name not in _MODEL_CACHE:
         from ..model import load_model
 
-        _MODEL_CACHE[name] = load_model(name)
+        model = load_model(name)
+        _MODEL_CACHE[name] = model
+        _MODEL_CACHE.setdefault(model.name, model)
     return _MODEL_CACHE[name]
 
 
