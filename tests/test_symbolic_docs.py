@@ -81,3 +81,9 @@ def test_cli_docs_for_a_user_model(tmp_path):
     assert main(["docs", str(tmp_path / "hoffmann_coulomb.toml"), "--out", str(tmp_path / "out")]) == 0
     assert "paper's eq. (4)" in (tmp_path / "out" / "hoffmann_coulomb.md").read_text()
     assert main(["docs", "--check", str(tmp_path / "hoffmann_coulomb.toml"), "--out", str(tmp_path / "out")]) == 0
+
+
+def test_accents():
+    assert latex_name("x1", "ddot") == r"\ddot{x}_{1}"
+    assert latex_name("T_p", "dot") == r"\dot{T}_{p}"
+    assert latex_name("mu", "dot") == r"\dot{\mu}"

@@ -119,12 +119,16 @@ def write_docs(models, out_dir=None, check: bool = False) -> list[Path]:
 # --------------------------------------------------------------------------- LaTeX helpers
 
 
-def latex_name(name: str) -> str:
-    """Typeset a model name: ``x1_dot`` -> ``\\dot{x}_{1}``, ``T_p_0`` -> ``T_{p,0}``, ``v_belt`` -> ``v_{belt}``."""
+def latex_name(name: str, accent: str = "") -> str:
+    """Typeset a model name: ``x1_dot`` -> ``\\dot{x}_{1}``, ``T_p_0`` -> ``T_{p,0}``, ``v_belt`` -> ``v_{belt}``.
+
+    ``accent`` ("dot", "ddot") puts a time-derivative accent on the head letter.
+    """
     if name.endswith("_dot"):
-        inner = latex_name(name[:-4])
-        head, _, sub = inner.partition("_")
-        return rf"\dot{{{head}}}" + (f"_{sub}" if sub else "")
+        return latex_name(name[:-4], "ddot" if accent == "dot" else "dot")
+    if accent:
+        head, _, sub = latex_name(name).partition("_")
+        return rf"\{accent}{{{head}}}" + (f"_{sub}" if sub else "")
     subs = []
     if name.endswith("_0") and len(name) > 2:
         name, subs = name[:-2], ["0"]
@@ -145,6 +149,10 @@ def tex(expr) -> str:
     expr = sp.sympify(expr)
     names = {s: latex_name(s.name) for s in expr.free_symbols if isinstance(s, sp.Symbol)}
     return sp.latex(expr, symbol_names=names, mat_str="bmatrix", mat_delim="", mul_symbol=None)
+
+
+def _column(entries) -> str:
+    return r"\begin{bmatrix}" + r"\\".join(entries) + r"\end{bmatrix}"
 
 
 def _fmt(value: float, digits: int = 6) -> str:
@@ -184,13 +192,11 @@ def _context(model) -> dict:
     contact = [{"lhs": latex_name(n), "rhs": tex(build(q.tree))} for n, q in mech.contact.items()]
     motion = []
     for c in mech.coordinates:
-        acc = rf"\ddot{{{latex_name(c.name).partition('_')[0]}}}" + (
-            "_" + latex_name(c.name).partition("_")[2] if "_" in latex_name(c.name) else "")
-        motion.append({"lhs": f"{tex(build(c.mass))}\\, {acc}", "rhs": tex(build(c.force))})
+        motion.append({"lhs": f"{tex(build(c.mass))}\\, {latex_name(c.name, 'ddot')}", "rhs": tex(build(c.force))})
     for a in mech.algebraic:
         motion.append({"lhs": "0", "rhs": tex(build(a.residual))})
     for s in law.states:
-        motion.append({"lhs": rf"\dot{{{latex_name(s.name)}}}", "rhs": tex(build(s.rate))})
+        motion.append({"lhs": latex_name(s.name, "dot"), "rhs": tex(build(s.rate))})
 
     ev = model.evaluator("reference")
     eq = ev.equilibrium()
@@ -265,10 +271,8 @@ def _context(model) -> dict:
         "validity": validity,
         "equilibrium_values": eq_values,
         "x_vector": tex(sp.Matrix(sym.mad_coords)),
-        "xd_vector": r"\begin{bmatrix}" + r"\\".join(rf"\dot{{{latex_name(str(x))}}}" for x in sym.mad_coords)
-                     + r"\end{bmatrix}",
-        "xdd_vector": r"\begin{bmatrix}" + r"\\".join(rf"\ddot{{{latex_name(str(x))}}}" for x in sym.mad_coords)
-                      + r"\end{bmatrix}",
+        "xd_vector": _column(latex_name(str(x), "dot") for x in sym.mad_coords),
+        "xdd_vector": _column(latex_name(str(x), "ddot") for x in sym.mad_coords),
         "row_meaning": "; ".join(mad_row(i) for i in range(len(sym.mad_coords))),
         "M": tex(sym.M), "D": tex(sym.D), "K": tex(sym.K), "A": tex(sym.A),
         "coupling": coupling, "eigenvalues": eigen,
