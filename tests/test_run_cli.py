@@ -40,3 +40,23 @@ def test_progress_lines_without_tty():
     with quiet.stage("x", total=2):
         pass
     assert quiet.stream.getvalue() == ""
+
+
+def test_progress_bar_on_a_terminal():
+    import io
+
+    from modelgen.uq.progress import Stages
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    stream = Tty()
+    stages = Stages(stream=stream)
+    with stages.stage("identification", total=4) as advance:
+        for _ in range(4):
+            advance(1)
+    text = stream.getvalue()
+    assert "identification:   0%" in text and "0/4" in text    # the tqdm bar
+    assert "identification: 4 tasks" not in text               # no plain line on a terminal
+    assert text.rstrip().splitlines()[-1].startswith("modelgen: identification: done in ")
