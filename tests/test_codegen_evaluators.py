@@ -24,13 +24,15 @@ def sample(model, seed, n=64, spread=0.3):
 
 
 def close(a, b, rtol=1e-12):
-    """Elementwise relative agreement; exact zeros/cancellations measured against the
-    largest entry of the same set (entries differ by orders of magnitude only across sets)."""
+    """Relative agreement, each entry measured against its typical magnitude over the
+    sample (RMS over sets): entries such as k/2 - k2*mu_0 pass through zero, where an
+    entry-by-entry relative error only measures float64 cancellation."""
     a, b = np.asarray(a), np.asarray(b)
     assert np.array_equal(np.isnan(a), np.isnan(b))
     a, b = np.nan_to_num(a), np.nan_to_num(b)
-    scale = np.abs(b).reshape(b.shape[0], -1).max(axis=1).reshape((-1,) + (1,) * (b.ndim - 1))
-    return np.all(np.abs(a - b) <= rtol * np.maximum(np.abs(b), 1e-3 * scale))
+    typical = np.sqrt(np.mean(b**2, axis=0))
+    typical[typical == 0] = 1.0
+    return np.all(np.abs(a - b) <= rtol * typical)
 
 
 def test_backends(trio):
@@ -59,15 +61,15 @@ def test_against_exact_sympy(trio):
     model, c, npy, _ = trio
     sym = model.symbolic
     params = sample(model, 11, n=3)
-    A_c = c.state_matrix(params)
-    eq_c = c.equilibrium(params)
+    exact_A, exact_eq = [], []
     for i in range(3):
         values = {s: sp.Float(params[str(s)][i], 30) for s in sym.params}
         eq = {e: sp.sympify(sym.equilibrium[e]).xreplace(values).evalf(30) for e in sym.equilibrium_symbols}
-        exact = np.array(sym.A.xreplace(values).xreplace(eq).evalf(30).tolist(), dtype=float)
-        assert close(A_c[i][None], exact[None])
-        for e, name in zip(sym.equilibrium_symbols, sym.mad_coords):
-            assert abs(eq_c[str(name)][i] - float(eq[e])) <= 1e-12 * max(abs(float(eq[e])), 1e-12)
+        exact_A.append(np.array(sym.A.xreplace(values).xreplace(eq).evalf(30).tolist(), dtype=float))
+        exact_eq.append([float(eq[e]) for e in sym.equilibrium_symbols])
+    for ev in (c, npy):
+        assert close(ev.state_matrix(params), np.array(exact_A))
+        assert close(np.array(list(ev.equilibrium(params).values())).T, np.array(exact_eq))
 
 
 def test_eigenvalues_and_stability(trio):

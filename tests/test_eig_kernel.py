@@ -94,7 +94,9 @@ def test_coalescing_eigenvalues_error_is_sqrt_eps(kernel):
         errors.append(abs(out[0] + 0.3) / np.linalg.norm(a, 2))
     errors = np.array(errors)
     assert errors.max() < 50 * np.sqrt(np.finfo(float).eps)
-    assert np.median(errors) > 1e-13  # genuinely worse than simple eigenvalues
+    # genuinely worse than a simple eigenvalue (~eps): the split of the double root is
+    # sqrt(eps)-sized whenever it lands along the real axis
+    assert np.mean(errors > 1e-11) > 0.1
 
 
 @settings(max_examples=30, deadline=None)

@@ -11,7 +11,10 @@ import click
               help="Do not write; exit 1 naming every generated file that is missing or stale.")
 @click.option("--out", "out", type=click.Path(file_okay=False), default=None,
               help="Root folder for <model>/ trees (default: the package's generated/ folder).")
-def command(models, check, out):
+@click.option("--docs-out", "docs_out", type=click.Path(file_okay=False), default=None,
+              help="Folder for the <model>.md pages (default: the checkout's docs/models, "
+                   "or none when --out is given).")
+def command(models, check, out, docs_out):
     """Re-emit generated/<model>/ (NumPy module, C source and header) for MODELS (default: all shipped)."""
     from pathlib import Path
 
@@ -25,7 +28,7 @@ def command(models, check, out):
     loaded = [load_model(name) for name in names]
     if check:
         stale = [path for model in loaded for path in check_model(model, root / model.name)]
-        stale += _docs(loaded, check=True)
+        stale += _docs(loaded, out, docs_out, check=True)
         if stale:
             listing = "\n".join(f"  {path}" for path in stale)
             raise click.ClickException(f"stale generated files (run `modelgen generate`):\n{listing}")
@@ -34,17 +37,18 @@ def command(models, check, out):
     for model in loaded:
         for path in generate_model(model, root / model.name):
             click.echo(f"wrote {path}")
-    for path in _docs(loaded, check=False):
+    for path in _docs(loaded, out, docs_out, check=False):
         click.echo(f"wrote {path}")
 
 
-def _docs(models, check: bool) -> list:
+def _docs(models, out, docs_out, check: bool) -> list:
     """Docs pages of ``models``: stale ones (``check``) or the ones written.
 
-    Delegates to ``modelgen.commands.docs.write_docs`` when the docs generator is installed.
+    Delegates to ``modelgen.commands.docs.write_docs``; with ``--out`` and no
+    ``--docs-out`` the docs pages are left alone.
     """
-    try:
-        from .docs import write_docs
-    except ImportError:
+    if out and not docs_out:
         return []
-    return list(write_docs(models, check=check) or [])
+    from .docs import write_docs
+
+    return list(write_docs(models, out_dir=docs_out, check=check) or [])

@@ -152,16 +152,18 @@ static int hqr(int n, double *a, double *wr, double *wi)
             }
             double scale = fabs(c0) + fabs(c1) + fabs(c2);
             if (scale == 0.0) continue;
-            c0 /= scale; c1 /= scale; c2 /= scale;
+            double inv_scale = 1.0 / scale;
+            c0 *= inv_scale; c1 *= inv_scale; c2 *= inv_scale;
             double alpha = copysign(sqrt(c0 * c0 + c1 * c1 + c2 * c2), c0);
-            double v0 = c0 + alpha, v1 = c1, v2 = c2;
+            double v0 = c0 + alpha;
             if (k > lo) {
                 A_(k, k - 1) = -alpha * scale;
                 A_(k + 1, k - 1) = 0.0;
                 if (size == 3) A_(k + 2, k - 1) = 0.0;
             }
             /* H = I - t u u' with u = (1, v1/v0, v2/v0), t = v0^2 / beta */
-            double t = v0 / alpha, u1 = v1 / v0, u2 = v2 / v0;
+            double inv_v0 = 1.0 / v0;
+            double t = v0 / alpha, u1 = c1 * inv_v0, u2 = c2 * inv_v0;
             if (size == 3) {
                 for (int j = k; j <= hi; j++) {
                     double s = t * (A_(k, j) + u1 * A_(k + 1, j) + u2 * A_(k + 2, j));
@@ -351,7 +353,7 @@ void mg_eigvals_batch(long n_mat, int n, const double *a, double *wr, double *wi
 {
     int nt = mg_get_threads();
     (void)nt;
-#pragma omp parallel for schedule(static) num_threads(nt)
+#pragma omp parallel for schedule(dynamic, 512) num_threads(nt)
     for (long k = 0; k < n_mat; k++) {
         double work[MG_NMAX * MG_NMAX];
         memcpy(work, a + k * n * n, sizeof(double) * n * n);
@@ -363,7 +365,7 @@ void mg_max_real_batch(long n_mat, int n, const double *a, double *out)
 {
     int nt = mg_get_threads();
     (void)nt;
-#pragma omp parallel for schedule(static) num_threads(nt)
+#pragma omp parallel for schedule(dynamic, 512) num_threads(nt)
     for (long k = 0; k < n_mat; k++) {
         double work[MG_NMAX * MG_NMAX];
         memcpy(work, a + k * n * n, sizeof(double) * n * n);
@@ -375,7 +377,7 @@ void mg_hurwitz_batch(long n_poly, int n, const double *c, signed char *out)
 {
     int nt = mg_get_threads();
     (void)nt;
-#pragma omp parallel for schedule(static) num_threads(nt)
+#pragma omp parallel for schedule(dynamic, 512) num_threads(nt)
     for (long k = 0; k < n_poly; k++) out[k] = (signed char)mg_hurwitz_stable(n, c + k * (n + 1));
 }
 
@@ -383,6 +385,6 @@ void mg_poly_roots_batch(long n_poly, int n, const double *c, double *wr, double
 {
     int nt = mg_get_threads();
     (void)nt;
-#pragma omp parallel for schedule(static) num_threads(nt)
+#pragma omp parallel for schedule(dynamic, 512) num_threads(nt)
     for (long k = 0; k < n_poly; k++) mg_poly_roots(n, c + k * (n + 1), wr + k * n, wi + k * n);
 }
