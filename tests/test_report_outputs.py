@@ -47,6 +47,7 @@ def result():
                "biases": {"m_coulomb": {"mu": 0.02 * np.sin(t)},
                           "m_ostermeyer": {"mu": 0.005 * np.sin(t), "T_p": np.cos(t)}}}
     summary = {"results": {k: m.summary for k, m in models.items()},
+               "headline": study._headline({k: m.summary for k, m in models.items()}),
                "comparison": study._comparison({k: m.summary for k, m in models.items()}),
                "data": {"path": "/x/proc.parquet", "name": "proc.parquet", "sha256": "ab" * 32,
                         "n_applications": 60, "n_failed_upstream": 0, "info": {}},
@@ -94,6 +95,7 @@ def test_write_outputs(result, tmp_path):
         assert base64.b64decode(b64) == (tmp_path / name).read_bytes()
         assert f'id="{name}"' in html
     assert "F_r = μ F_n" in html
+    assert "With the Ostermeyer friction law" in html
     assert "identification did not converge" in html
     assert not list(tmp_path.glob(".*.tmp"))
     rows = list(csv.DictReader(io.StringIO((tmp_path / "applications.csv").read_text())))

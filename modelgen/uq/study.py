@@ -287,6 +287,19 @@ def _comparison(summaries: dict) -> dict | None:
             "ratio": ratio, "sentence": sentence}
 
 
+def _headline(summaries: dict) -> str:
+    """One sentence for the reader: the result of the most detailed friction model."""
+    name = max(summaries, key=lambda k: summaries[k]["fuzzy"]["band_dimensions"])
+    r = summaries[name]
+    p, ci = r["p_stable"], r["bootstrap"]["nominal"]
+    return (f"With the {r['label']} friction law, {100 * p['nominal']:.1f} % of the procedure's "
+            f"{r['n_applications']} usable applications give a stable brake model "
+            f"({100 * (1 - p['nominal']):.1f} % a self-excited, potentially squealing one). The law's model "
+            f"error moves this between {100 * p['min']:.1f} % and {100 * p['max']:.1f} %; the finite number "
+            f"of applications adds a {100 * r['bootstrap']['level']:.0f} % confidence interval of "
+            f"{100 * ci['lo']:.1f} … {100 * ci['hi']:.1f} %.")
+
+
 def run_study(data: str | Path | None = None, columns: dict | None = None,
               options: StudyOptions = StudyOptions(), executor: Executor | None = None,
               stages: Stages | None = None) -> StudyResult:
@@ -358,6 +371,7 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
     info = procedure.info()
     summary = {
         "results": summaries,
+        "headline": _headline(summaries),
         "comparison": comparison,
         "data": {"path": str(path), "name": path.name, "sha256": procedure.sha256,
                  "n_applications": len(apps),
