@@ -102,13 +102,16 @@ def test_flat_application_is_flagged_not_invented(prepared):
                         velocity=2.0 * (1 + 0.002 * rng.standard_normal(n)), rate_hz=100.0)
     exact = Application(id=8, time=t, mu=np.full(n, 0.4), temperature=np.full(n, 100.0),
                         normal_force=np.full(n, 300.0), velocity=np.full(n, 2.0), rate_hz=100.0)
+    reasons = []
     for app in (noisy, exact):
         fit = fit_application(app, prepared)
         assert fit.status == "non-identifiable"
-        assert np.isnan(fit.params["epsilon"]) and np.isnan(fit.params["T0"])
+        assert all(np.isnan(v) for v in fit.params.values())      # nothing fitted to noise
         assert "epsilon" in fit.reason and "T0" in fit.reason
-        assert np.all(np.isnan(fit.refit(np.zeros((2, 2)))[:, [4, 5]]))
-    assert "collinear" in fit.reason
+        assert np.all(np.isnan(fit.refit(np.zeros((2, 2)))))
+        reasons.append(fit.reason)
+    assert "explains less than 10%" in reasons[0]
+    assert "collinear" in reasons[1] and "F_n*v_r" in reasons[1]
 
 
 def test_coulomb_uses_the_smoothed_coefficient(coulomb):

@@ -57,6 +57,9 @@ class FitOptions:
     max_rel_se: a parameter whose standard error (delta method, residual variance inflated
         by the residual correlation time) exceeds this fraction of its value is reported
         as not identifiable.
+    min_r2: if a rate's regression explains less than this fraction of the variance of the
+        measured rate, the parameters in that rate are reported as not identifiable (a flat
+        application: the derivative is noise, any fit to it is spurious).
     refine: also run the output-error fit and keep it where it matches the data better.
     trace_points: samples kept in ``ApplicationFit.trace`` (0: no trace).
     tvr_tol: convergence tolerance of the TVR iterations.
@@ -68,6 +71,7 @@ class FitOptions:
     trim: float = 0.0
     rcond: float = 1e-9
     max_rel_se: float = 1.0
+    min_r2: float = 0.1
     refine: bool = False
     trace_points: int = 500
     tvr_tol: float = 1e-3
@@ -335,13 +339,15 @@ def fit_application(app, law, options=None) -> ApplicationFit:
     cut = int(round(opts.trim * n))
     rows = slice(cut, n - cut)
     coefs, covs, flagged_terms = [], [], []
-    conditions = []
+    conditions, unexplained = [], []
     for j, state in enumerate(lib.states):
         xi, cov, flagged, d = _regress(lib, j, values, derivs[state], rows, opts.rcond)
         coefs.append(xi)
         covs.append(cov)
         flagged_terms.append(flagged)
         conditions.append(d["condition"])
+        if not d["r2"] >= opts.min_r2:
+            unexplained.append(j)
         diagnostics.update({f"{k}_{state}": v for k, v in d.items()})
     diagnostics["condition_number"] = float(max(conditions))
     raw_params = lib.to_parameters(coefs)
@@ -353,9 +359,11 @@ def fit_application(app, law, options=None) -> ApplicationFit:
         rel = errors / np.abs(raw_params)
     for p, e in zip(lib.parameters, rel):
         diagnostics[f"rel_se_{p}"] = float(e)
+    flat = [i for i, p in enumerate(lib.parameters)
+            if i not in degenerate and any(j in unexplained for j, _ in deps[p])]
     vague = [i for i in range(len(lib.parameters))
-             if i not in degenerate and not (rel[i] <= opts.max_rel_se)]
-    blocked = sorted(degenerate + vague)
+             if i not in degenerate and i not in flat and not (rel[i] <= opts.max_rel_se)]
+    blocked = sorted(degenerate + flat + vague)
     status, reason = "ok", ""
     if blocked:
         parts = []
@@ -364,6 +372,10 @@ def fit_application(app, law, options=None) -> ApplicationFit:
                       for j, t in enumerate(flagged_terms) if t]
             parts.append(f"{', '.join(lib.parameters[i] for i in degenerate)} not separable: collinear "
                          f"library columns ({'; '.join(groups)})")
+        if flat:
+            rates = ", ".join(f"{lib.states[j]}'" for j in unexplained)
+            parts.append(f"{', '.join(lib.parameters[i] for i in flat)} not determined by the data "
+                         f"(the law explains less than {opts.min_r2:.0%} of the variance of {rates})")
         if vague:
             parts.append(f"{', '.join(lib.parameters[i] for i in vague)} not determined by the data "
                          f"(standard error > {opts.max_rel_se:g} x value)")
