@@ -170,6 +170,18 @@ def test_exact_discretisation_matches_fine_rk4(law):
     np.testing.assert_allclose(fast, fine, rtol=2e-6)
 
 
+def test_generated_simulator_agrees_when_compiled(law):
+    sim = simulator(law)
+    if not sim._generated_simulator():
+        pytest.skip("no compiled friction-law simulator on this machine")
+    dt = 0.01
+    t = np.arange(5000) * dt
+    u = np.array([300 * (0.1 + 0.9 * np.clip(t / 3, 0, 1)), np.full_like(t, 2.0)])
+    p = np.array([1e-4, 3000.0, 10.7, 0.08, 0.04, 110.0])
+    np.testing.assert_allclose(sim.simulate(p, [0.35, 90.0], u, dt, backend="c"),
+                               sim.simulate(p, [0.35, 90.0], u, dt, backend="numpy"), rtol=1e-6)
+
+
 def test_output_error_refinement_never_worsens_the_simulation(prepared):
     proc = synth.generate(2, seed=6, model_error_on=True)
     app = applications(proc)[1]

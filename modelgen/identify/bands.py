@@ -83,7 +83,10 @@ class LawSimulator:
             try:
                 from modelgen.codegen import simulate as generated
 
-                self._generated = (generated.simulate_law, generated._model(self.name))
+                model = generated._model(self.name)
+                compiled = getattr(generated._evaluator(model, "auto"), "library", None)
+                # without the compiled loop the exact NumPy discretisation below is faster
+                self._generated = (generated.simulate_law, model) if compiled else False
             except Exception:  # no generator, no matching model: NumPy path
                 self._generated = False
         return self._generated
