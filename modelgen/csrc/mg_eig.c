@@ -50,9 +50,9 @@ static void hessenberg(int n, double *a)
         double scale = 0.0;
         for (int i = k + 1; i < n; i++) scale += fabs(A_(i, k));
         if (scale == 0.0) continue;
-        double norm2 = 0.0;
+        double norm2 = 0.0, inv_scale = 1.0 / scale;
         for (int i = k + 1; i < n; i++) {
-            v[i] = A_(i, k) / scale;
+            v[i] = A_(i, k) * inv_scale;
             norm2 += v[i] * v[i];
         }
         double alpha = copysign(sqrt(norm2), v[k + 1]);
@@ -150,11 +150,17 @@ static int hqr(int n, double *a, double *wr, double *wi)
                 c1 = A_(k + 1, k - 1);
                 c2 = (size == 3) ? A_(k + 2, k - 1) : 0.0;
             }
-            double scale = fabs(c0) + fabs(c1) + fabs(c2);
-            if (scale == 0.0) continue;
-            double inv_scale = 1.0 / scale;
-            c0 *= inv_scale; c1 *= inv_scale; c2 *= inv_scale;
-            double alpha = copysign(sqrt(c0 * c0 + c1 * c1 + c2 * c2), c0);
+            double scale = 1.0;
+            double norm2 = c0 * c0 + c1 * c1 + c2 * c2;
+            if (!(norm2 > 1e-290 && norm2 < 1e290)) {  /* rescale only when squares could
+                                                         under- or overflow */
+                scale = fabs(c0) + fabs(c1) + fabs(c2);
+                if (scale == 0.0) continue;
+                double inv_scale = 1.0 / scale;
+                c0 *= inv_scale; c1 *= inv_scale; c2 *= inv_scale;
+                norm2 = c0 * c0 + c1 * c1 + c2 * c2;
+            }
+            double alpha = copysign(sqrt(norm2), c0);
             double v0 = c0 + alpha;
             if (k > lo) {
                 A_(k, k - 1) = -alpha * scale;
@@ -162,8 +168,8 @@ static int hqr(int n, double *a, double *wr, double *wi)
                 if (size == 3) A_(k + 2, k - 1) = 0.0;
             }
             /* H = I - t u u' with u = (1, v1/v0, v2/v0), t = v0^2 / beta */
-            double inv_v0 = 1.0 / v0;
-            double t = v0 / alpha, u1 = c1 * inv_v0, u2 = c2 * inv_v0;
+            double r = 1.0 / (v0 * alpha);
+            double t = v0 * v0 * r, u1 = c1 * alpha * r, u2 = c2 * alpha * r;
             if (size == 3) {
                 for (int j = k; j <= hi; j++) {
                     double s = t * (A_(k, j) + u1 * A_(k + 1, j) + u2 * A_(k + 2, j));
