@@ -143,7 +143,7 @@ def test_table_max_re_matches_the_evaluator(baseline):
     ev = modelgen.load_model("hoffmann_coulomb").evaluator("auto")
     for key, col in (("mu_mean", "max_re_nominal"), ("mu_min", "max_re_min"), ("mu_max", "max_re_max")):
         mu = np.array([float(r[key]) for r in coul])
-        np.testing.assert_allclose(ev.max_real({"mu": mu}), [float(r[col]) for r in coul], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(ev.max_real({"mu": mu}), [float(r[col]) for r in coul], rtol=1e-12)
     ost = [r for r in rows if r["model"] == "hoffmann_ostermeyer"]
     ev = modelgen.load_model("hoffmann_ostermeyer").evaluator("auto")
     names = ("alpha", "beta", "gamma", "delta", "epsilon", "T0")

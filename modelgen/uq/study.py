@@ -148,6 +148,9 @@ def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s: float |
         if dim == 1:
             lo, hi = r.bands["mu"]
             raw[i, :, 0] = r.params[names[0]] + grid.shifts([lo], [hi])[:, 0]
+            if r.coulomb:  # the band's ends are the measured extremes themselves, not mean + (x - mean)
+                raw[i, grid.points[:, 0] == -1.0, 0] = r.coulomb["mu_min"]
+                raw[i, grid.points[:, 0] == 1.0, 0] = r.coulomb["mu_max"]
         else:
             raw[i] = r.grid_params
     flat = {k: raw[idx].reshape(-1, len(names))[:, j] for j, k in enumerate(names)}
