@@ -65,6 +65,17 @@ def test_recovers_true_parameters_without_model_error(clean):
             assert "not" in f.reason and any(np.isnan(v) for v in f.params.values())
 
 
+def test_same_options_work_at_half_the_sampling_rate(clean, prepared):
+    proc, _ = clean
+    half = [Application(id=a.id, time=a.time[::2], mu=a.mu[::2], temperature=a.temperature[::2],
+                        normal_force=a.normal_force[::2], velocity=a.velocity[::2], rate_hz=50.0)
+            for a in applications(proc)[:20]]
+    fits = [fit_application(a, prepared) for a in half]
+    sub = type("P", (), {"params": {k: v[:20] for k, v in proc.params.items()}})
+    median = np.nanmedian(np.abs(relative_errors(fits, sub)), axis=0)
+    assert np.all(median <= 0.1), dict(zip(NAMES, median))      # measured 0.006-0.061
+
+
 def test_model_error_inflates_friction_parameters_only(prepared):
     proc = synth.generate(30, seed=4, model_error_on=True)
     fits = [fit_application(a, prepared) for a in applications(proc)]
