@@ -134,6 +134,9 @@ def _validity_reasons(model_name: str, backend: str, params: dict) -> np.ndarray
 
 
 def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s: float | None) -> ModelStudy:
+    """Max Re on every band grid point of every usable application (one batched evaluator
+    call), the nominal and bounding curves; an application whose fitted law has no valid
+    equilibrium is marked failed with the evaluator's reason."""
     model = model_by_name(name)
     law = law_of(model)
     names = tuple(str(p) for p in law.params)
@@ -186,6 +189,8 @@ def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s: float |
 
 
 def _summarise(ms: ModelStudy, opts: StudyOptions) -> dict:
+    """The summary.json entry of one model: P(stable) nominal/min/max, the fuzzy alpha-cuts
+    with the corner check, the bootstrap intervals, moments of max Re, band widths."""
     valid = np.isfinite(ms.nominal)
     g = ms.grid
     lo, hi = g.envelope(ms.values[valid])
@@ -230,6 +235,8 @@ def _summarise(ms: ModelStudy, opts: StudyOptions) -> dict:
 
 
 def _monte_carlo(ms: ModelStudy, opts: StudyOptions, executor: Executor, model_index: int, stages: Stages) -> dict:
+    """P(stable) from ``opts.mc`` parameter sets drawn from a joint normal fitted to the
+    usable applications' parameters (model units; logarithms where all are positive)."""
     valid = np.isfinite(ms.nominal)
     X = np.column_stack([ms.params_model[k][valid] for k in ms.parameter_names])
     log_mask = np.all(X > 0.0, axis=0)
