@@ -440,8 +440,8 @@ DEFAULT_ARGS = {"n_applications": 461, "seed": 0, "duration": 50.0, "rate": 100.
 def default_procedure() -> Path:
     """The built-in synthetic procedure (461 applications, seed 0), generated once.
 
-    Lives in ``paths.cache_dir()/data/``, named by a hash of the generator version and
-    arguments. :func:`synthesize` writes to temporary names and moves the files into
+    Lives in ``paths.cache_dir()/data/``, named by a hash of the generator's own source
+    code and arguments, so an edited generator never serves a stale procedure. :func:`synthesize` writes to temporary names and moves the files into
     place (the ground truth first), so a concurrent or interrupted run never sees a
     half-written file.
     """
@@ -449,8 +449,9 @@ def default_procedure() -> Path:
 
     from .. import paths
 
+    source = Path(__file__).read_bytes()
     key = hashlib.sha256(json.dumps({"version": GENERATOR_VERSION, **DEFAULT_ARGS},
-                                    sort_keys=True).encode()).hexdigest()[:16]
+                                    sort_keys=True).encode() + source).hexdigest()[:16]
     folder = paths.cache_dir() / "data"
     folder.mkdir(parents=True, exist_ok=True)
     final = folder / f"synthetic-{key}.parquet"
