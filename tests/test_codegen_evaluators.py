@@ -163,3 +163,17 @@ def test_rhs_jacobian_finite_difference_linearisation(trio):
         lam_fd = np.linalg.eigvals(fd)
         dist = np.abs(lam[i][:, None] - lam_fd[None, :]).min(axis=0)
         assert dist.max() < 1e-6 * np.abs(lam[i]).max()
+
+
+def test_results_do_not_depend_on_thread_count(trio):
+    model, c, _, _ = trio
+    params = sample(model, 9, n=5000)
+    try:
+        c.set_threads(1)
+        one = c.eigenvalues(params), c.max_real(params), c.is_stable(params)
+        c.set_threads(2)
+        two = c.eigenvalues(params), c.max_real(params), c.is_stable(params)
+    finally:
+        c.set_threads(0)
+    for a, b in zip(one, two):
+        assert np.array_equal(a, b, equal_nan=True) if a.dtype != bool else np.array_equal(a, b)

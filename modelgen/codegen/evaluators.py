@@ -111,6 +111,14 @@ class Evaluator:
     def __repr__(self):
         return f"<modelgen evaluator {self.model.name!r} backend={self.backend!r}>"
 
+    def set_threads(self, n_threads: int) -> None:
+        """Threads for the C batch loops (0: the OpenMP default, ``OMP_NUM_THREADS``).
+
+        Results do not depend on it: each set is computed by one thread. No-op for NumPy.
+        """
+        if self.library:
+            self.library.fn["set_threads"](int(n_threads))
+
     # ------------------------------------------------------------------ helpers
     def _p(self, params) -> np.ndarray:
         return broadcast(self.parameter_names, self.defaults, params)
