@@ -125,6 +125,21 @@ def test_flat_application_is_flagged_not_invented(prepared):
     assert "collinear" in reasons[1] and "F_n*v_r" in reasons[1]
 
 
+def test_a_law_that_does_not_relax_is_rejected(prepared):
+    n = 4000
+    t = np.arange(n) * 0.01
+    rng = np.random.default_rng(0)
+    app = Application(id=5, time=t, mu=0.4 - 0.02 * np.exp(-t / 5) + 0.002 * rng.standard_normal(n),
+                      temperature=100 + 2 * np.exp(t / 15) + 0.3 * rng.standard_normal(n),   # runs away
+                      normal_force=300 * (0.3 + 0.7 * np.clip(t / 10, 0, 1)), velocity=np.full(n, 2.0),
+                      rate_hz=100.0)
+    fit = fit_application(app, prepared)
+    assert fit.status == "non-identifiable"
+    assert fit.diagnostics["relaxation_rate_T_p"] > 0
+    assert "T_p' does not relax" in fit.reason
+    assert np.isnan(fit.params["delta"]) and np.isnan(fit.params["T0"])
+
+
 def test_coulomb_uses_the_smoothed_coefficient(coulomb):
     proc = synth.generate(1, seed=1)
     app = applications(proc)[0]

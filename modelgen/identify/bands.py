@@ -105,6 +105,19 @@ class LawSimulator:
             self._fns = (rates, lin)
         return self._fns
 
+    def relaxation_rates(self, params, inputs) -> np.ndarray | None:
+        """Diagonal of ``A`` (1/s, one per state) at the mean of ``inputs`` (n_in, T).
+
+        A physical friction law relaxes: each state's own rate coefficient is negative.
+        ``None`` for a law that is not linear in its states.
+        """
+        _, lin = self._compile()
+        if lin is None:
+            return None
+        mean = np.mean(np.atleast_2d(inputs), axis=1)
+        A = np.array(lin[0](*mean, *np.asarray(params, dtype=np.float64)), dtype=np.float64)
+        return np.diag(A)
+
     def simulate(self, params, x0, inputs, dt: float, backend: str = "auto") -> np.ndarray:
         """Integrate the law.
 

@@ -17,13 +17,14 @@
   :func:`scipy.optimize.least_squares`).  The fitted law is simulated from the measured
   initial state; ``bias = smoothed measurement - simulation`` gives the bands.
 
-Identifiability: each rate's library is column-normalised; its condition number is
-reported, and a singular direction below ``options.rcond`` (relative to the largest
-singular value) marks the coefficients in it as not determined by the data.  Parameters
-whose formula uses such a coefficient are set to NaN and the status becomes
-``"non-identifiable"`` with the reason — values are never invented (e.g. a constant
-friction power makes ``1`` and ``F_n*v_r`` collinear in the temperature rate, so T0 and
-epsilon cannot be separated).
+Identifiability: each rate's library is column-normalised and its condition number
+reported.  A parameter is set to NaN and the status becomes ``"non-identifiable"``, with
+the reason, when its formula uses a coefficient in an exactly degenerate direction (e.g. a
+constant friction power makes ``1`` and ``F_n*v_r`` collinear in the temperature rate, so
+T0 and epsilon cannot be separated), when its rate's regression explains almost none of
+the measured rate (a flat application), when its standard error exceeds its value, or
+when the fitted rate does not relax (a positive own-rate coefficient, a law that diverges).
+Values are never invented.
 
 Everything here is a pure function of its arguments; inputs and outputs pickle, so
 :func:`fit_procedure` can map over any executor with a ``map(fn, items)`` method.
@@ -382,9 +383,24 @@ def fit_application(app, law, options=None) -> ApplicationFit:
         status = "non-identifiable"
         reason = "; ".join(parts) + "; the inputs or states do not vary enough within the application"
         raw_params[blocked] = np.nan
+    inputs = np.array([values[name] for name in prepared.inputs])
+    rates = prepared.simulator.relaxation_rates(
+        [dict(zip(lib.parameters, raw_params))[p] for p in prepared.simulator.params], inputs)
+    if rates is not None:
+        growing = [j for j, a in enumerate(rates) if a > 0]
+        diagnostics.update({f"relaxation_rate_{s}": float(a) for s, a in zip(lib.states, rates)})
+        drop = [i for i, p in enumerate(lib.parameters)
+                if i not in blocked and any(j in growing for j, _ in deps[p])]
+        if growing:
+            note = (f"{', '.join(lib.parameters[i] for i in drop) or 'the fit'} rejected: the fitted "
+                    + ", ".join(f"{lib.states[j]}' does not relax ({rates[j]:+.3g} 1/s at the mean inputs)"
+                                for j in growing))
+            status = "non-identifiable"
+            reason = f"{reason}; {note}" if reason else note
+            raw_params[drop] = np.nan
+            blocked = sorted(blocked + drop)
     params = dict(zip(lib.parameters, raw_params.tolist()))
     sim_params = np.array([params[p] for p in prepared.simulator.params])
-    inputs = np.array([values[name] for name in prepared.inputs])
     x0 = np.array([values[s][0] for s in prepared.states])
     simulated = None
     if status == "ok":
