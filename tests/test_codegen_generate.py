@@ -130,3 +130,11 @@ def test_generation_is_fast_enough_to_run_inline():
     assert set(ir.functions) >= {"equilibrium", "validity", "matrices", "state_matrix", "char_poly",
                                  "rhs", "jacobian", "law_rates"}
     assert evaluators.CHUNK >= 1024
+
+
+def test_generate_user_model_file_goes_to_cache(tmp_path, capsys):
+    path = copy_model(tmp_path)
+    assert main(["generate", str(path)]) == 0
+    written = [line.split(" ", 1)[1] for line in capsys.readouterr().out.splitlines()]
+    assert written and all(str(paths.cache_dir()) in w for w in written)
+    assert main(["generate", "--check", str(path)]) == 0

@@ -33,14 +33,23 @@ BACKENDS = ("auto", "c", "numpy")
 _warned: set[str] = set()
 
 
+def is_shipped(model) -> bool:
+    """True for a model whose files live in the package's ``models`` folder."""
+    return Path(model.spec.files[0]).resolve().parent == paths.models_dir().resolve()
+
+
+def cache_folder(model) -> Path:
+    """Where generated code of ``model`` goes in the cache (keyed by the inputs hash)."""
+    digest = render.input_hash(model.spec.files)
+    return paths.cache_dir() / "generated" / f"{render.c_identifier(model.name)}-{digest[:16]}"
+
+
 def generated_location(model) -> Path:
     """Folder with up-to-date generated files for ``model`` (generating into the cache if needed)."""
-    digest = render.input_hash(model.spec.files)
     shipped = paths.generated_dir() / model.name
-    is_shipped = Path(model.spec.files[0]).resolve().parent == paths.models_dir().resolve()
-    if is_shipped and not render.stale_files(model.name, model.spec.files, shipped):
+    if is_shipped(model) and not render.stale_files(model.name, model.spec.files, shipped):
         return shipped
-    target = paths.cache_dir() / "generated" / f"{render.c_identifier(model.name)}-{digest[:16]}"
+    target = cache_folder(model)
     if render.stale_files(model.name, model.spec.files, target):
         from . import generate_model
 

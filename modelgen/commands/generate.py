@@ -15,19 +15,30 @@ import click
               help="Folder for the <model>.md pages (default: the checkout's docs/models, "
                    "or none when --out is given).")
 def command(models, check, out, docs_out):
-    """Re-emit generated/<model>/ (NumPy module, C source and header) for MODELS (default: all shipped)."""
+    """Re-emit generated/<model>/ (NumPy module, C source and header) for MODELS (default: all shipped).
+
+    MODEL is a shipped name or the path of a model file; a model file's code goes to the
+    cache unless --out is given. The docs pages of shipped models are rewritten too.
+    """
     from pathlib import Path
 
     from .. import paths
     from ..codegen import check as check_model
     from ..codegen import generate_model
+    from ..codegen.evaluators import cache_folder, is_shipped
     from ..model import load_model, shipped_models
 
     names = list(models) or shipped_models()
-    root = Path(out) if out else paths.generated_dir()
     loaded = [load_model(name) for name in names]
+
+    def folder(model) -> Path:
+        # user model files never write into the package: without --out they go to the cache
+        if out:
+            return Path(out) / model.name
+        return paths.generated_dir() / model.name if is_shipped(model) else cache_folder(model)
+
     if check:
-        stale = [path for model in loaded for path in check_model(model, root / model.name)]
+        stale = [path for model in loaded for path in check_model(model, folder(model))]
         stale += _docs(loaded, out, docs_out, check=True)
         if stale:
             listing = "\n".join(f"  {path}" for path in stale)
@@ -35,7 +46,7 @@ def command(models, check, out, docs_out):
         click.echo(f"generated code is up to date for {', '.join(m.name for m in loaded)}")
         return
     for model in loaded:
-        for path in generate_model(model, root / model.name):
+        for path in generate_model(model, folder(model)):
             click.echo(f"wrote {path}")
     for path in _docs(loaded, out, docs_out, check=False):
         click.echo(f"wrote {path}")
@@ -49,6 +60,10 @@ def _docs(models, out, docs_out, check: bool) -> list:
     """
     if out and not docs_out:
         return []
+    from ..codegen.evaluators import is_shipped
     from .docs import write_docs
+
+    if not docs_out:
+        models = [model for model in models if is_shipped(model)]
 
     return list(write_docs(models, out_dir=docs_out, check=check) or [])
