@@ -30,7 +30,7 @@ def matching_error(lam, ref):
 
 
 @settings(max_examples=40, deadline=None)
-@given(n=st.integers(1, 10), seed=st.integers(0, 2**32 - 1), scale=st.sampled_from([1e-6, 1.0, 1e6]))
+@given(n=st.integers(1, 10), seed=st.integers(0, 2**32 - 1), scale=st.sampled_from([1e-300, 1e-150, 1e-6, 1.0, 1e6, 1e150, 1e300]))
 def test_random_matrices_match_lapack(kernel, n, seed, scale):
     rng = np.random.default_rng(seed)
     a = scale * rng.standard_normal((200, n, n))
@@ -61,6 +61,24 @@ def test_max_real_batch(kernel):
     kernel.mg_max_real_batch(5000, 6, a.ctypes.data, out.ctypes.data)
     ref = np.linalg.eigvals(a).real.max(axis=1)
     assert np.abs(out - ref).max() < 1e-12 * np.abs(np.linalg.eigvals(a)).max()
+
+
+@pytest.mark.parametrize("name", ["zero", "identity", "upper", "shift", "cycle", "reducible"])
+def test_structured_matrices(kernel, name):
+    rng = np.random.default_rng(7)
+    a = {
+        "zero": np.zeros((5, 5)),
+        "identity": np.eye(5),
+        "upper": np.triu(rng.standard_normal((6, 6))),
+        "shift": np.eye(6, k=1),                            # nilpotent: all eigenvalues 0
+        "cycle": np.eye(6)[[1, 2, 3, 4, 5, 0]],             # sixth roots of unity
+        "reducible": np.block([[rng.standard_normal((3, 3)), rng.standard_normal((3, 3))],
+                               [np.zeros((3, 3)), rng.standard_normal((3, 3))]]),
+    }[name]
+    ref = np.linalg.eigvals(a)
+    lam = kernel_eigvals(kernel, a[None])
+    scale = max(np.abs(ref).max(), 1.0)
+    assert np.abs(lam[0][:, None] - ref[None, :]).min(axis=1).max() <= 1e-12 * scale
 
 
 def test_nan_input_gives_nan(kernel):

@@ -80,6 +80,20 @@ static void hessenberg(int n, double *a)
 /* Eigenvalues of the 2x2 block [[p, q], [r, s]]. */
 static void eig2(double p, double q, double r, double s, double *wr, double *wi)
 {
+    double scale = fabs(p) + fabs(q) + fabs(r) + fabs(s);
+    if (scale == 0.0) {
+        wr[0] = wr[1] = wi[0] = wi[1] = 0.0;
+        return;
+    }
+    if (scale > 1e150 || scale < 1e-150) {  /* keep the squares below representable */
+        double inv = 1.0 / scale;
+        eig2(p * inv, q * inv, r * inv, s * inv, wr, wi);
+        for (int k = 0; k < 2; k++) {
+            wr[k] *= scale;
+            wi[k] *= scale;
+        }
+        return;
+    }
     double half = 0.5 * (p - s);
     double disc = half * half + q * r;
     if (disc >= 0.0) {
@@ -103,13 +117,18 @@ static int hqr(int n, double *a, double *wr, double *wi)
     for (int i = 0; i < n; i++)
         for (int j = (i > 0 ? i - 1 : 0); j < n; j++) norm += fabs(A_(i, j));
     if (!isfinite(norm)) return -1;
+    if (norm == 0.0) {
+        for (int i = 0; i < n; i++) wr[i] = wi[i] = 0.0;
+        return 0;
+    }
+    const double small = DBL_MIN * (n / DBL_EPSILON);  /* below this, deflate (underflow) */
     int hi = n - 1, iterations = 0;
     while (hi >= 0) {
         int lo;
         for (lo = hi; lo > 0; lo--) {
             double s = fabs(A_(lo - 1, lo - 1)) + fabs(A_(lo, lo));
             if (s == 0.0) s = norm;
-            if (fabs(A_(lo, lo - 1)) <= DBL_EPSILON * s) {
+            if (fabs(A_(lo, lo - 1)) <= DBL_EPSILON * s || fabs(A_(lo, lo - 1)) <= small) {
                 A_(lo, lo - 1) = 0.0;
                 break;
             }
@@ -128,21 +147,24 @@ static int hqr(int n, double *a, double *wr, double *wi)
             continue;
         }
         if (iterations >= 60) return -1;
-        /* shifts: eigenvalues of the trailing 2x2 (sum, product); ad hoc
-         * exceptional shifts break rare cycles */
-        double x = A_(hi, hi), y = A_(hi - 1, hi - 1), w = A_(hi, hi - 1) * A_(hi - 1, hi);
+        /* shifts: eigenvalues of the trailing 2x2 (sum, product); ad hoc exceptional
+         * shifts break rare cycles. Everything here is in units of the matrix norm, so
+         * the squares below neither overflow nor underflow (the reflector is scale-free). */
+        double q = 1.0 / norm;
+        double x = A_(hi, hi) * q, y = A_(hi - 1, hi - 1) * q;
+        double w = (A_(hi, hi - 1) * q) * (A_(hi - 1, hi) * q);
         if (iterations > 0 && iterations % 10 == 0) {
-            double e = fabs(A_(hi, hi - 1)) + fabs(A_(hi - 1, hi - 2));
-            x = y = A_(hi, hi) + 0.75 * e;
+            double e = (fabs(A_(hi, hi - 1)) + fabs(A_(hi - 1, hi - 2))) * q;
+            x = y = A_(hi, hi) * q + 0.75 * e;
             w = -0.4375 * e * e;
         }
         iterations++;
         double sum = x + y, prod = x * y - w;
-        /* first column of (H - s1 I)(H - s2 I) restricted to the window */
-        double h00 = A_(lo, lo), h10 = A_(lo + 1, lo);
-        double c0 = h00 * h00 + A_(lo, lo + 1) * h10 - sum * h00 + prod;
-        double c1 = h10 * (h00 + A_(lo + 1, lo + 1) - sum);
-        double c2 = h10 * A_(lo + 2, lo + 1);
+        /* first column of (H - s1 I)(H - s2 I) restricted to the window, scaled by 1/norm^2 */
+        double h00 = A_(lo, lo) * q, h10 = A_(lo + 1, lo) * q;
+        double c0 = h00 * h00 + (A_(lo, lo + 1) * q) * h10 - sum * h00 + prod;
+        double c1 = h10 * (h00 + A_(lo + 1, lo + 1) * q - sum);
+        double c2 = h10 * (A_(lo + 2, lo + 1) * q);
         for (int k = lo; k < hi; k++) {
             int size = (k < hi - 1) ? 3 : 2;
             if (k > lo) {
@@ -219,12 +241,28 @@ static void sort_desc(int n, double *wr, double *wi)
 int mg_eigvals(int n, double *a, double *wr, double *wi)
 {
     if (n < 1 || n > MG_NMAX) return -1;
+    /* bring the largest entry near 1 by an exact power of two when it is extreme, so
+     * that the deflation threshold and the squares in the shifts stay meaningful */
+    double amax = 0.0;
+    for (int i = 0; i < n * n; i++) amax = fmax(amax, fabs(a[i]));
+    double unscale = 1.0;
+    if (amax > 0.0 && (amax < 1e-100 || amax > 1e100)) {
+        int e = ilogb(amax);
+        double f = ldexp(1.0, -e);
+        unscale = ldexp(1.0, e);
+        for (int i = 0; i < n * n; i++) a[i] *= f;
+    }
     balance(n, a);
     hessenberg(n, a);
     if (hqr(n, a, wr, wi) != 0) {
         for (int i = 0; i < n; i++) wr[i] = wi[i] = NAN;
         return -1;
     }
+    if (unscale != 1.0)
+        for (int i = 0; i < n; i++) {
+            wr[i] *= unscale;
+            wi[i] *= unscale;
+        }
     sort_desc(n, wr, wi);
     return 0;
 }
