@@ -17,8 +17,9 @@ import click
 def command(models, check, out, docs_out):
     """Re-emit generated/<model>/ (NumPy module, C source and header) for MODELS (default: all shipped).
 
-    MODEL is a shipped name or the path of a model file; a model file's code goes to the
-    cache unless --out is given. The docs pages of shipped models are rewritten too.
+    MODEL is a shipped name or the path of a model file. Without --out, code goes to the
+    checkout's generated/ (shipped models) or to the cache (model files, installed
+    copies). The docs pages of shipped models are rewritten too.
     """
     from pathlib import Path
 
@@ -32,10 +33,12 @@ def command(models, check, out, docs_out):
     loaded = [load_model(name) for name in names]
 
     def folder(model) -> Path:
-        # user model files never write into the package: without --out they go to the cache
+        # only a checkout's generated/ is written; model files and installed copies use the cache
         if out:
             return Path(out) / model.name
-        return paths.generated_dir() / model.name if is_shipped(model) else cache_folder(model)
+        if is_shipped(model) and paths.checkout_root() is not None:
+            return paths.generated_dir() / model.name
+        return cache_folder(model)
 
     if check:
         stale = [path for model in loaded for path in check_model(model, folder(model))]
