@@ -13,7 +13,6 @@ slot       meaning                                array (component-major)
 ``q_j``    friction-law parameter j               ``q[j]`` (one set)
 ``s_j``    friction-law state j                   local ``s[j]``
 ``u_j``    friction-law input j (F_n, v_r)        local ``u[j]``
-``a_j``    entry j of the state matrix (row-major) local ``a[j]``
 =========  =====================================  ==============================
 
 Printers map slot names to array expressions, so parameters never print as names.
@@ -28,7 +27,7 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
-SLOT = re.compile(r"^(p|e|y|q|s|u|a)_(\d+)$")
+SLOT = re.compile(r"^(p|e|y|q|s|u)_(\d+)$")
 
 
 @dataclass(frozen=True)
