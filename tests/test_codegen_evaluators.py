@@ -177,3 +177,21 @@ def test_results_do_not_depend_on_thread_count(trio):
         c.set_threads(0)
     for a, b in zip(one, two):
         assert np.array_equal(a, b, equal_nan=True) if a.dtype != bool else np.array_equal(a, b)
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_validity_agrees_on_wide_ranges(trio, seed):
+    """Far from the defaults many sets are invalid; all backends flag the same sets with
+    the same reason and put NaN exactly there."""
+    model, c, npy, ref = trio
+    rng = np.random.default_rng(seed)
+    params = {k: v * rng.uniform(-1.0, 3.0, 300) for k, v in model.parameters.items()}
+    valid_r, reason_r = ref.validity(params)
+    assert 0 < valid_r.sum() < len(valid_r)
+    for ev in (c, npy):
+        valid, reason = ev.validity(params)
+        assert np.array_equal(valid, valid_r)
+        assert np.array_equal(reason, reason_r)
+        mr = ev.max_real(params)
+        assert np.array_equal(np.isnan(mr), ~valid)
