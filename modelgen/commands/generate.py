@@ -33,10 +33,11 @@ def command(models, check, out, docs_out):
     loaded = [load_model(name) for name in names]
 
     def folder(model) -> Path:
-        # only a checkout's generated/ is written; model files and installed copies use the cache
+        # only a checkout's generated/ is written; model files and installed copies use the cache.
+        # --check of a shipped model always judges the shipped files (also in an installed copy).
         if out:
             return Path(out) / model.name
-        if is_shipped(model) and paths.checkout_root() is not None:
+        if is_shipped(model) and (check or paths.checkout_root() is not None):
             return paths.generated_dir() / model.name
         return cache_folder(model)
 
