@@ -16,22 +16,34 @@ import numpy as np
 from ..errors import UserError
 
 _EVALUATORS: dict[tuple, object] = {}
+_MODELS: dict[str, object] = {}
 
 
-def _model(law_name_or_model):
+def resolve_model(law_name_or_model):
+    """The model whose generated code simulates ``law_name_or_model``.
+
+    A :class:`~modelgen.model.Model` is returned as is; a name is a shipped model or the
+    name of a dynamic friction law of one (e.g. ``"ostermeyer"``), else a model file path.
+    Names are resolved once per process.
+    """
     from ..model import Model, load_model, shipped_models
 
     if isinstance(law_name_or_model, Model):
         return law_name_or_model
     text = str(law_name_or_model)
-    for name in shipped_models():
-        model = load_model(name)
-        if model.name == text or (model.spec.law.name == text and model.spec.law.states):
-            return model
-    return load_model(law_name_or_model)
+    if text not in _MODELS:
+        found = None
+        for name in shipped_models():
+            model = load_model(name)
+            if model.name == text or (model.spec.law.name == text and model.spec.law.states):
+                found = model
+                break
+        _MODELS[text] = found if found is not None else load_model(law_name_or_model)
+    return _MODELS[text]
 
 
-def _evaluator(model, backend: str):
+def evaluator_for(model, backend: str = "auto"):
+    """The (per-process cached) generated evaluator of ``model`` for ``backend``."""
     key = (model.name, model.spec.hash, backend)
     if key not in _EVALUATORS:
         from .evaluators import make_evaluator
@@ -64,8 +76,8 @@ def simulate_batch(law_name_or_model, params, x0, inputs, dt: float, backend: st
     (B,) arrays); ``x0``: (B, n_states); ``inputs``: (B, n_inputs, T) in
     ``FrictionLaw.inputs`` order, sampled every ``dt`` seconds. Returns (B, n_states, T).
     """
-    model = _model(law_name_or_model)
-    ev = _evaluator(model, backend)
+    model = resolve_model(law_name_or_model)
+    ev = evaluator_for(model, backend)
     m = ev.module
     u = np.ascontiguousarray(inputs, dtype=np.float64)
     if u.ndim != 3 or u.shape[1] != len(m.LAW_INPUTS):

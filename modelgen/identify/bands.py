@@ -80,15 +80,17 @@ class LawSimulator:
     def _generated_simulator(self):
         """(simulate_law, model) of the code generator, or False when unavailable."""
         if self._generated is None:
-            try:
-                from modelgen.codegen import simulate as generated
+            from modelgen.codegen import simulate as generated
+            from modelgen.errors import UserError
 
-                model = generated._model(self.name)
-                compiled = getattr(generated._evaluator(model, "auto"), "library", None)
-                # without the compiled loop the exact NumPy discretisation below is faster
-                self._generated = (generated.simulate_law, model) if compiled else False
-            except Exception:  # no generator, no matching model: NumPy path
+            try:
+                model = generated.resolve_model(self.name)
+            except UserError:  # a law no shipped model carries: NumPy path
                 self._generated = False
+                return self._generated
+            compiled = getattr(generated.evaluator_for(model, "auto"), "library", None)
+            # without the compiled loop the exact NumPy discretisation below is faster
+            self._generated = (generated.simulate_law, model) if compiled else False
         return self._generated
 
     def _compile(self):
