@@ -110,10 +110,10 @@ def cache_path(spec: ModelSpec) -> Path:
 
     import sympy
 
-    from . import expressions, symbolic
+    from . import expressions, spec as spec_module, symbolic
 
     code = hashlib.sha256()
-    for module in (symbolic, expressions):
+    for module in (symbolic, expressions, spec_module):
         code.update(Path(module.__file__).read_bytes())
     key = (f"{spec.name}-{spec.hash[:16]}-v{symbolic.SYMBOLIC_VERSION}-{code.hexdigest()[:12]}"
            f"-sympy{sympy.__version__}.pickle")
