@@ -20,15 +20,7 @@ import textwrap
 import time
 
 import numpy as np
-
-
-def timed(fn, repeat=1):
-    best = float("inf")
-    for _ in range(repeat):
-        start = time.perf_counter()
-        result = fn()
-        best = min(best, time.perf_counter() - start)
-    return best, result
+from timing import timed
 
 
 def sample(model, n, seed=0):

@@ -13,10 +13,10 @@ eq. (21) threshold search, against an equally long STLSQ grid). Usage::
 from __future__ import annotations
 
 import argparse
-import time
 import warnings
 
 import numpy as np
+from timing import timed
 
 TRUE = np.array([1e-4, 3000.0, 10.7, 0.08, 0.04, 110.0])
 SUPPORT = [{"mu", "T_p", "mu*r"}, {"1", "T_p", "r"}]
@@ -38,15 +38,6 @@ def data():
     Ts, dT = smooth(T, dt, 1e-5, tol=1e-6)
     lib = polynomial(degree=2)
     return lib.term_names(0), lib.evaluate({"mu": mus, "T_p": Ts, "r": r}, 0), np.column_stack([dmu, dT])
-
-
-def timed(fn, repeat):
-    best, out = np.inf, None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
 
 
 def support(names, coef):

@@ -11,10 +11,10 @@ ratio (target >= 200x) and the RMSE ratio (target <= 1.5x PyNumDiff's). Usage::
 from __future__ import annotations
 
 import argparse
-import time
 import warnings
 
 import numpy as np
+from timing import timed
 
 
 def signals(n=5000, dt=0.01, seed=0):
@@ -30,15 +30,6 @@ def signals(n=5000, dt=0.01, seed=0):
 
 def rmse(a, b):
     return float(np.sqrt(np.mean((a - b) ** 2)))
-
-
-def timed(fn, repeat):
-    best, out = np.inf, None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
 
 
 def main():
