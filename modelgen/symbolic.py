@@ -139,7 +139,6 @@ def derive(spec: ModelSpec) -> SymbolicModel:
     for name, q in mech.definitions.items():
         ns_mech[name] = definitions[name] = expressions.to_sympy(q.tree, ns_mech, vel_of)
     contact = {name: expressions.to_sympy(q.tree, ns_mech, vel_of) for name, q in mech.contact.items()}
-    contact_sym = {name: _real(name) for name in mech.contact}
     # positive stand-ins for contact quantities declared "> 0" (steady-sliding branch)
     positive = {name: sp.Symbol(f"{name}__pos", positive=True) for name in _positive_contact(mech, law)}
 

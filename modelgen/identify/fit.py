@@ -33,7 +33,7 @@ Everything here is a pure function of its arguments; inputs and outputs pickle, 
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass, field, asdict
+from dataclasses import dataclass, field
 
 import numpy as np
 
