@@ -14,6 +14,8 @@ def test_default_study_reproduces_the_central_finding(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     res = summary["results"]
     assert summary["data"]["n_applications"] == 461
+    assert summary["data"]["synthetic"] is True
+    assert "Demonstration data" in (out / "report.html").read_text()
     widths = {}
     for name, r in res.items():
         p = r["p_stable"]

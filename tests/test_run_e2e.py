@@ -46,7 +46,10 @@ def baseline(procedure, tmp_path_factory):
 
 
 def test_bounds_and_central_finding(baseline):
-    _, summary, _ = baseline
+    out, summary, _ = baseline
+    # a user's file is not flagged as demonstration data
+    assert summary["data"]["synthetic"] is False
+    assert "Demonstration data" not in (out / "report.html").read_text()
     res = summary["results"]
     assert set(res) == {"hoffmann_coulomb", "hoffmann_ostermeyer"}
     for r in res.values():

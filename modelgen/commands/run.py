@@ -82,4 +82,7 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, mc, alphas
             click.echo(f"{name}: P(stable) = {p['nominal']:.4f}  [{p['min']:.4f}, {p['max']:.4f}] (alpha = 0), "
                        f"{100 * r['bootstrap']['level']:.0f} % CI {ci['lo']:.4f}..{ci['hi']:.4f}, "
                        f"{r['n_applications']} applications, {r['n_failed']} excluded")
+        if result.summary["data"].get("synthetic"):
+            click.echo("data: the built-in synthetic procedure (demonstration numbers, not a measurement; "
+                       "give yours with --data)")
         click.echo(f"report: {out_dir}/report.html  ({stages.timings['total']:.1f} s)")
