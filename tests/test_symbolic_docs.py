@@ -5,7 +5,7 @@ import re
 import pytest
 
 import modelgen
-from modelgen.commands.docs import docs_hash, latex_name, paper_comparison, render_docs, write_docs
+from modelgen.modeldocs import docs_hash, latex_name, paper_comparison, render_docs, write_docs
 
 
 @pytest.fixture(scope="module")

@@ -100,7 +100,7 @@ def test_editing_a_file_changes_the_hash(user_model):
 
 
 def test_docs_page_of_a_fallback_model(user_model):
-    from modelgen.commands.docs import paper_comparison, render_docs
+    from modelgen.modeldocs import paper_comparison, render_docs
 
     model = modelgen.load_model(user_model)
     text = render_docs(model)

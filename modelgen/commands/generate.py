@@ -59,13 +59,13 @@ def command(models, check, out, docs_out):
 def _docs(models, out, docs_out, check: bool) -> list:
     """Docs pages of ``models``: stale ones (``check``) or the ones written.
 
-    Delegates to ``modelgen.commands.docs.write_docs``; with ``--out`` and no
+    Delegates to ``modelgen.modeldocs.write_docs``; with ``--out`` and no
     ``--docs-out`` the docs pages are left alone.
     """
     if out and not docs_out:
         return []
     from ..codegen.evaluators import is_shipped
-    from .docs import write_docs
+    from ..modeldocs import write_docs
 
     if not docs_out:
         models = [model for model in models if is_shipped(model)]
