@@ -132,6 +132,24 @@ def test_invalid_sets_give_nan_and_reason(trio):
         assert not ev.is_stable(params)[1]
 
 
+@pytest.mark.parametrize("count", [1, 2, 5, 6, 601])
+def test_paired_max_real(trio, count):
+    """max_real runs sets 2k, 2k+1 through the two-lane kernel: the same numbers as the
+    single path (eigenvalues), for odd and even batch sizes, with an invalid set in a pair."""
+    model, c, _, _ = trio
+    params = sample(model, 11, n=count)
+    params["g"][count // 2] *= -1.0
+    valid = c.validity(params)[0]
+    assert not valid[count // 2]
+    mr = c.max_real(params)
+    assert np.array_equal(np.isnan(mr), ~valid)
+    assert np.array_equal(mr[valid], c.eigenvalues(params)[valid].real.max(axis=1))
+    if count == 1:
+        return
+    lam = np.linalg.eigvals(c.state_matrix(params)[valid])
+    assert (np.abs(mr[valid] - lam.real.max(axis=1)) / np.abs(lam).max(axis=1)).max() < 1e-9
+
+
 def test_parameter_errors(trio):
     model, c, _, _ = trio
     with pytest.raises(UserError, match="unknown parameter"):

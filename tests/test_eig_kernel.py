@@ -63,6 +63,48 @@ def test_max_real_batch(kernel):
     assert np.abs(out - ref).max() < 1e-12 * np.abs(np.linalg.eigvals(a)).max()
 
 
+def max_real_batch(kernel, a, paired):
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    out = np.empty(len(a))
+    fn = kernel.mg_max_real2_batch if paired else kernel.mg_max_real_batch
+    fn(len(a), a.shape[1], a.ctypes.data, out.ctypes.data)
+    return out
+
+
+@pytest.mark.parametrize("count", [1, 2, 3, 8, 501])
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 6, 9])
+def test_paired_max_real_equals_single(kernel, count, n):
+    """Matrices 2k, 2k+1 run in lockstep through mg_max_real2 (odd last one alone). Partners
+    of very different scale and structure deflate at different times; an invalid (NaN)
+    matrix gives NaN without touching its partner."""
+    rng = np.random.default_rng(100 * n + count)
+    a = rng.standard_normal((count, n, n)) * 10.0 ** rng.choice([-200, -5, 0, 5, 200], (count, 1, 1))
+    if count >= 3:
+        a[1] = np.triu(a[1])                     # deflates at once, partner keeps sweeping
+        a[2] = 0.0
+    if count >= 8:
+        a[5, 0, n - 1] = np.nan                  # invalid partner of a valid matrix
+        a[6] = np.eye(n)[np.roll(np.arange(n), 1)]
+    paired = max_real_batch(kernel, a, True)
+    assert np.array_equal(paired, max_real_batch(kernel, a, False), equal_nan=True)
+    valid = np.isfinite(a).all(axis=(1, 2))
+    assert np.isnan(paired[~valid]).all() and np.isfinite(paired[valid]).all()
+    lam = np.linalg.eigvals(a[valid])
+    scale = np.maximum(np.abs(lam).max(axis=1), np.finfo(float).tiny)
+    assert (np.abs(paired[valid] - lam.real.max(axis=1)) / scale).max() < 1e-9
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(1, 10), seed=st.integers(0, 2**32 - 1), scale=st.sampled_from([1e-300, 1e-150, 1e-6, 1.0, 1e6, 1e150, 1e300]))
+def test_paired_max_real_random_matrices(kernel, n, seed, scale):
+    rng = np.random.default_rng(seed)
+    a = scale * rng.standard_normal((201, n, n))
+    paired = max_real_batch(kernel, a, True)
+    assert np.array_equal(paired, max_real_batch(kernel, a, False))
+    lam = np.linalg.eigvals(a)
+    assert (np.abs(paired - lam.real.max(axis=1)) / np.abs(lam).max(axis=1)).max() < 1e-9
+
+
 @pytest.mark.parametrize("name", ["zero", "identity", "upper", "shift", "cycle", "reducible"])
 def test_structured_matrices(kernel, name):
     rng = np.random.default_rng(7)

@@ -133,6 +133,7 @@ def kernel() -> ctypes.CDLL:
     lib = load(build("mg_eig", [csrc / "mg_eig.c"], [csrc]))
     declare(lib, "mg_eigvals_batch", [_LONG, _INT, _VOID, _VOID, _VOID])
     declare(lib, "mg_max_real_batch", [_LONG, _INT, _VOID, _VOID])
+    declare(lib, "mg_max_real2_batch", [_LONG, _INT, _VOID, _VOID])
     declare(lib, "mg_hurwitz_batch", [_LONG, _INT, _VOID, _VOID])
     declare(lib, "mg_poly_roots_batch", [_LONG, _INT, _VOID, _VOID, _VOID])
     declare(lib, "mg_set_threads", [_INT])

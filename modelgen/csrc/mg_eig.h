@@ -17,6 +17,11 @@ int mg_eigvals(int n, double *a, double *wr, double *wi);
 /* Largest real part of the eigenvalues of a (destroyed); NaN on failure. */
 double mg_max_real(int n, double *a);
 
+/* Largest real parts of two matrices at once (both destroyed): out[0] for a0, out[1]
+ * for a1, each equal to mg_max_real of that matrix alone. The matrices are processed in
+ * lockstep, two doubles per instruction where SSE2 is available. */
+void mg_max_real2(int n, double *a0, double *a1, double *out);
+
 /* Sign-only stability of the real polynomial
  *   c[0] s^n + c[1] s^(n-1) + ... + c[n],  c[0] != 0.
  * Returns 1 if every root has negative real part (Routh-Hurwitz: Lienard-Chipart
@@ -36,6 +41,8 @@ int mg_solve(int n, double *a, double *b);
  * threaded with OpenMP when compiled with it. a is not modified. */
 void mg_eigvals_batch(long n_mat, int n, const double *a, double *wr, double *wi);
 void mg_max_real_batch(long n_mat, int n, const double *a, double *out);
+/* Same results as mg_max_real_batch; matrices 2k and 2k+1 go through mg_max_real2. */
+void mg_max_real2_batch(long n_mat, int n, const double *a, double *out);
 void mg_hurwitz_batch(long n_poly, int n, const double *c, signed char *out);
 void mg_poly_roots_batch(long n_poly, int n, const double *c, double *wr, double *wi);
 
