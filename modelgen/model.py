@@ -1,7 +1,7 @@
 """Loading a model: ``modelgen.load_model(name_or_path) -> Model``.
 
 A :class:`Model` is the checked spec of a composed model file plus, derived lazily, its
-:class:`~modelgen.symbolic.SymbolicModel`. Derivations are cached on disk under
+:class:`~modelgen.symbolic.derive.SymbolicModel`. Derivations are cached on disk under
 ``paths.cache_dir()/symbolic`` keyed by the hash of the model files, the symbolic code
 (version and source hash) and the sympy version, so only the first load of a model pays for sympy.
 """
@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import os
 import pickle
-import tempfile
 import tomllib
 from pathlib import Path
 
 from . import paths
+from .atomic import write_bytes
 from .errors import UserError
-from .spec import ModelSpec, Parameter, read_model
+from .symbolic.spec import ModelSpec, Parameter, read_model
 
 BACKENDS = ("auto", "numpy", "c", "reference")
 _MEMORY: dict[str, object] = {}
@@ -39,14 +39,14 @@ class Model:
 
     @property
     def symbolic(self):
-        """The :class:`~modelgen.symbolic.SymbolicModel` (disk-cached per spec hash)."""
+        """The :class:`~modelgen.symbolic.derive.SymbolicModel` (disk-cached per spec hash)."""
         if self._symbolic is None:
             self._symbolic = _derive_cached(self.spec)
         return self._symbolic
 
     @property
     def law(self):
-        """The friction law (:class:`~modelgen.symbolic.FrictionLaw`)."""
+        """The friction law (:class:`~modelgen.symbolic.derive.FrictionLaw`)."""
         return self.symbolic.friction_law
 
     def evaluator(self, backend: str = "auto"):
@@ -110,7 +110,9 @@ def cache_path(spec: ModelSpec) -> Path:
 
     import sympy
 
-    from . import expressions, spec as spec_module, symbolic
+    from .symbolic import derive as symbolic
+    from .symbolic import expressions
+    from .symbolic import spec as spec_module
 
     code = hashlib.sha256()
     for module in (symbolic, expressions, spec_module):
@@ -121,7 +123,7 @@ def cache_path(spec: ModelSpec) -> Path:
 
 
 def _derive_cached(spec: ModelSpec):
-    from .symbolic import derive
+    from .symbolic.derive import derive
 
     path = cache_path(spec)
     if str(path) in _MEMORY:
@@ -135,17 +137,10 @@ def _derive_cached(spec: ModelSpec):
             symbolic = None
     if symbolic is None:
         symbolic = derive(spec)
-        _write_atomic(path, pickle.dumps(symbolic, protocol=pickle.HIGHEST_PROTOCOL))
+        try:
+            write_bytes(path, pickle.dumps(symbolic, protocol=pickle.HIGHEST_PROTOCOL), fsync=False)
+        except OSError:
+            pass  # an unwritable cache only costs time
     _MEMORY[str(path)] = symbolic
     return symbolic
 
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-        os.replace(tmp, path)
-    except OSError:
-        pass  # an unwritable cache only costs time

@@ -11,12 +11,12 @@ Used by ``modelgen docs`` and ``modelgen generate``.
 
 from __future__ import annotations
 
-import hashlib
 import re
 from pathlib import Path
 
+from . import staleness
+
 TEMPLATE = "docs/model.md.j2"
-_HASH = re.compile(r"inputs sha256: ([0-9a-f]{64})")
 _GREEK = {"alpha", "beta", "gamma", "delta", "mu", "lambda", "omega", "theta", "sigma", "tau", "phi", "rho",
           "eta", "kappa", "nu", "xi", "zeta", "psi", "chi"}
 _GREEK_VAR = {"epsilon": r"\varepsilon"}
@@ -33,15 +33,13 @@ def default_out_dir() -> Path:
 
 def docs_hash(model) -> str:
     """sha256 over the model files, the docs template and the code that derives and renders."""
-    from . import expressions, paths, spec, symbolic
+    from . import paths
+    from .symbolic import derive as symbolic
+    from .symbolic import expressions, spec
 
-    digest = hashlib.sha256()
     sources = [*model.spec.files, paths.templates_dir() / TEMPLATE, Path(__file__),
                Path(symbolic.__file__), Path(expressions.__file__), Path(spec.__file__)]
-    for path in sources:
-        data = Path(path).read_bytes()
-        digest.update(Path(path).name.encode() + b"\0" + str(len(data)).encode() + b"\0" + data)
-    return digest.hexdigest()
+    return staleness.inputs_hash((Path(path).name, Path(path)) for path in sources)
 
 
 def render_docs(model) -> str:
@@ -67,6 +65,7 @@ def write_docs(models, out_dir=None, check: bool = False) -> list[Path]:
     ``docs/models``; without a checkout and without ``out_dir`` nothing is done.
     """
     from . import paths
+    from .atomic import write_text
 
     if out_dir is None:
         out_dir = paths.docs_models_dir()
@@ -77,15 +76,12 @@ def write_docs(models, out_dir=None, check: bool = False) -> list[Path]:
     for model in models:
         target = out_dir / f"{model.name}.md"
         if check:
-            found = _HASH.search(target.read_text("utf-8")[:600]) if target.is_file() else None
-            if not found or found.group(1) != docs_hash(model):
+            if not staleness.is_current(target, docs_hash(model)):
                 result.append(target)
             continue
         text = render_docs(model)
         out_dir.mkdir(parents=True, exist_ok=True)
-        tmp = target.with_suffix(".md.tmp")
-        tmp.write_text(text, "utf-8")
-        tmp.replace(target)
+        write_text(target, text, fsync=False)
         result.append(target)
     return result
 
@@ -154,7 +150,7 @@ def _context(model) -> dict:
     import numpy as np
     import sympy as sp
 
-    from . import expressions
+    from .symbolic import expressions
 
     spec, sym = model.spec, model.symbolic
     ns, vel = _display_namespace(model)

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 
-from .parameters import broadcast
+from .evaluator import Evaluator, sort_descending
 
 NEWTON_MAX_ITERATIONS = 60
 NEWTON_TOLERANCE = 1e-12
@@ -45,13 +45,14 @@ def _vector_function(exprs, args):
     return call
 
 
-class ReferenceEvaluator:
+class ReferenceEvaluator(Evaluator):
     """Lambdified evaluator of one :class:`modelgen.model.Model`'s symbolic system."""
 
     backend = "reference"
 
     def __init__(self, model):
         sym = model.symbolic
+        self.model = model
         self.model_name = model.name
         self.parameter_names = tuple(model.parameters)
         self.defaults = dict(model.parameters)
@@ -74,9 +75,6 @@ class ReferenceEvaluator:
         self._conditions = _vector_function([expr for _, expr in sym.validity], both)
 
     # ------------------------------------------------------------------ internals
-
-    def _params(self, params) -> np.ndarray:
-        return broadcast(self.parameter_names, self.defaults, params)
 
     def _steady(self, P: np.ndarray):
         """Equilibrium (n_mad, N) with NaN columns where invalid, plus (valid, reason)."""
@@ -134,17 +132,17 @@ class ReferenceEvaluator:
 
     def equilibrium(self, params=None) -> dict[str, np.ndarray]:
         """Steady state per set: mad coord name -> (N,); NaN where invalid."""
-        X, _, _ = self._steady(self._params(params))
+        X, _, _ = self._steady(self.parameter_array(params))
         return {name: X[i].copy() for i, name in enumerate(self.state_names)}
 
     def validity(self, params=None):
         """(valid bool (N,), reason str (N,)) -- the first failed condition, "" where valid."""
-        _, valid, reason = self._steady(self._params(params))
+        _, valid, reason = self._steady(self.parameter_array(params))
         return valid, reason
 
     def matrices(self, params=None):
         """MAD matrices (M, D, K) at the steady state, each (N, n, n) with n = len(mad coords)."""
-        P = self._params(params)
+        P = self.parameter_array(params)
         X, valid, _ = self._steady(P)
         n, k = P.shape[1], self._n_mad
         values = self._mdk(np.vstack([P, X]), n)
@@ -154,7 +152,7 @@ class ReferenceEvaluator:
 
     def state_matrix(self, params=None) -> np.ndarray:
         """First-order state matrix A (N, n_finite, n_finite) of the linearised system."""
-        P = self._params(params)
+        P = self.parameter_array(params)
         X, valid, _ = self._steady(P)
         n, f = P.shape[1], self.n_finite
         values = self._A(np.vstack([P, X]), n)
@@ -167,19 +165,5 @@ class ReferenceEvaluator:
         out = np.full(A.shape[:2], np.nan + 0j)
         ok = np.all(np.isfinite(A), axis=(1, 2))
         if ok.any():
-            out[ok] = sort_eigenvalues(np.linalg.eigvals(A[ok]))
+            out[ok] = sort_descending(np.linalg.eigvals(A[ok]))
         return out
-
-    def max_real(self, params=None) -> np.ndarray:
-        """Largest real part of the finite eigenvalues, (N,); stable iff < 0."""
-        return self.eigenvalues(params)[:, 0].real.copy()
-
-    def is_stable(self, params=None) -> np.ndarray:
-        """bool (N,): every finite eigenvalue has a negative real part (False where invalid)."""
-        return self.max_real(params) < 0
-
-
-def sort_eigenvalues(values: np.ndarray) -> np.ndarray:
-    """Sort each row by descending real part (ties: positive imaginary part first)."""
-    order = np.lexsort((-values.imag, -values.real), axis=-1)
-    return np.take_along_axis(values, order, axis=-1)

@@ -12,8 +12,8 @@ import pytest
 import modelgen
 from modelgen import paths
 from modelgen.cli import main
-from modelgen.codegen import evaluators, generate_model, render
-from modelgen.codegen.evaluators import CLibrary, Evaluator
+from modelgen.codegen import generate_model, render
+from modelgen.codegen.evaluators import CEvaluator, CLibrary, NumpyEvaluator
 from modelgen.codegen.ir import build_ir
 
 
@@ -113,8 +113,10 @@ def test_newton_equilibrium_matches_closed_form(tmp_path, backend):
     ir = build_ir(sym)
     assert ir.newton and "eq_residual" in ir.functions
     render.write_files(render.render(ir, render.input_hash(model.spec.files)), tmp_path)
-    library = CLibrary(tmp_path, model.name) if backend == "c" else None
-    newton = Evaluator(model, tmp_path, backend, library)
+    if backend == "c":
+        newton = CEvaluator(model, tmp_path, CLibrary(tmp_path, model.name))
+    else:
+        newton = NumpyEvaluator(model, tmp_path)
     closed = model.evaluator("c")
     rng = np.random.default_rng(0)
     params = {k: v * rng.uniform(0.8, 1.2, 200) for k, v in model.parameters.items()}
@@ -124,12 +126,18 @@ def test_newton_equilibrium_matches_closed_form(tmp_path, backend):
     assert np.allclose(newton.max_real(params), closed.max_real(params), rtol=1e-9, atol=1e-12)
 
 
-def test_generation_is_fast_enough_to_run_inline():
-    model = modelgen.load_model("hoffmann_coulomb")
+def test_ir_has_every_generated_function_with_its_output_shape():
+    model = modelgen.load_model("hoffmann_ostermeyer")
     ir = build_ir(model.symbolic)
-    assert set(ir.functions) >= {"equilibrium", "validity", "matrices", "state_matrix", "char_poly",
-                                 "rhs", "jacobian", "law_rates"}
-    assert evaluators.CHUNK >= 1024
+    n_mad, n_states, n_law = ir.n_mad, ir.n_states, len(ir.law_state_names)
+    expected = {"equilibrium": (n_mad,), "matrices": (3, n_mad, n_mad), "state_matrix": (ir.n_finite, ir.n_finite),
+                "char_poly": (ir.n_finite + 1,), "rhs": (n_states,), "jacobian": (n_states, n_states),
+                "law_rates": (n_law,)}
+    assert set(ir.functions) >= set(expected) | {"validity"}
+    for name, shape in expected.items():
+        function = ir.functions[name]
+        assert function.shape == shape, name
+        assert len(function.outputs) == int(np.prod(shape)), name
 
 
 def test_generate_user_model_file_goes_to_cache(tmp_path, capsys):

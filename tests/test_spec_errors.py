@@ -8,7 +8,7 @@ import pytest
 import modelgen
 from modelgen import paths
 from modelgen.errors import ModelFileError, UserError
-from modelgen.expressions import parse
+from modelgen.symbolic.expressions import parse
 
 
 @pytest.fixture

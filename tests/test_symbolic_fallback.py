@@ -85,7 +85,7 @@ def test_derivation_is_cached_on_disk(user_model, monkeypatch):
     def refuse(spec):
         raise AssertionError("derived again despite the cache")
 
-    monkeypatch.setattr("modelgen.symbolic.derive", refuse)
+    monkeypatch.setattr("modelgen.symbolic.derive.derive", refuse)
     again = modelgen.load_model(user_model).symbolic
     assert again.rhs == first.rhs and again.A == first.A
 

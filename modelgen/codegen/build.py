@@ -19,10 +19,10 @@ import platform
 import shlex
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 from .. import paths
+from ..atomic import atomic_path
 from ..errors import BuildError
 
 BASE_FLAGS = ("-O2", "-fPIC", "-shared", "-fno-math-errno", "-std=c99", "-D_DEFAULT_SOURCE")
@@ -69,19 +69,14 @@ def _inputs(sources: list[Path], include: list[Path]) -> set[Path]:
 
 
 def _compile(sources: list[Path], include: list[Path], flags: tuple[str, ...], target: Path) -> None:
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=target.stem + ".", suffix=".tmp", dir=target.parent)
-    os.close(fd)
-    args = [*compiler(), *flags, *[f"-I{p}" for p in include], *map(str, sources), "-o", tmp, *LIBS]
-    try:
-        result = subprocess.run(args, capture_output=True, text=True, timeout=300)
-    except (OSError, subprocess.SubprocessError) as exc:
-        os.unlink(tmp)
-        raise BuildError(f"cannot run the C compiler ({' '.join(args)}): {exc}") from exc
-    if result.returncode != 0:
-        os.unlink(tmp)
-        raise BuildError(f"compiling {', '.join(s.name for s in sources)} failed:\n{result.stderr.strip()}")
-    os.replace(tmp, target)
+    with atomic_path(target, fsync=False) as tmp:
+        args = [*compiler(), *flags, *[f"-I{p}" for p in include], *map(str, sources), "-o", str(tmp), *LIBS]
+        try:
+            result = subprocess.run(args, capture_output=True, text=True, timeout=300)
+        except (OSError, subprocess.SubprocessError) as exc:
+            raise BuildError(f"cannot run the C compiler ({' '.join(args)}): {exc}") from exc
+        if result.returncode != 0:
+            raise BuildError(f"compiling {', '.join(s.name for s in sources)} failed:\n{result.stderr.strip()}")
 
 
 def build(name: str, sources: list[Path], include: list[Path] = ()) -> Path:

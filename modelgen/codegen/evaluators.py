@@ -1,5 +1,10 @@
 """Evaluators over generated code: ``make_evaluator(model, backend)``.
 
+Two implementations of the :class:`~modelgen.evaluator.Evaluator` protocol share the
+generated module's names and sizes (:class:`GeneratedEvaluator`): :class:`NumpyEvaluator`
+calls the generated NumPy module in chunks of sets, :class:`CEvaluator` the compiled
+library whose batch loops run inside C.
+
 The generated files come from ``paths.generated_dir()/<model>`` when the model is a
 shipped one and their header hash matches the current inputs; otherwise they are
 (re)generated into ``cache_dir()/generated/<model>-<hash>`` (user models always go to
@@ -24,7 +29,7 @@ import numpy as np
 
 from .. import paths
 from ..errors import BuildError, UserError
-from ..parameters import broadcast
+from ..evaluator import Evaluator, sort_descending
 from . import numeric, render
 
 #: NumPy backend works on chunks of this many sets (bounds temporaries for 10^6 sets)
@@ -99,15 +104,13 @@ def _ptr(array: np.ndarray) -> int:
     return array.ctypes.data
 
 
-class Evaluator:
-    """Generated evaluator of one model; ``backend`` is "c" or "numpy" (see module docs)."""
+class GeneratedEvaluator(Evaluator):
+    """What both generated backends share: the generated module's names, sizes, checks."""
 
-    def __init__(self, model, folder: Path, backend: str, library: CLibrary | None):
+    def __init__(self, model, folder: Path):
         self.model = model
-        self.backend = backend
         self.folder = folder
         self.module = _load_module(folder, model.name)
-        self.library = library
         m = self.module
         self.parameter_names = tuple(m.PARAMETERS)
         defaults = getattr(model, "parameters", None) or dict(zip(m.PARAMETERS, m.DEFAULTS))
@@ -116,77 +119,20 @@ class Evaluator:
         self.state_names = tuple(m.STATES)
         self.n_finite = int(m.N_FINITE)
         self.reasons = tuple(m.REASONS)
+        self.law_parameter_names = tuple(m.LAW_PARAMETERS)
+        self.law_state_names = tuple(m.LAW_STATES)
+        self.law_input_names = tuple(m.LAW_INPUTS)
 
-    def __repr__(self):
-        return f"<modelgen evaluator {self.model.name!r} backend={self.backend!r}>"
+    @property
+    def compiled(self) -> bool:
+        """True when the batch loops run in compiled code."""
+        return False
 
-    def set_threads(self, n_threads: int) -> None:
-        """Threads for the C batch loops (0: the OpenMP default, ``OMP_NUM_THREADS``).
-
-        Results do not depend on it: each set is computed by one thread. No-op for NumPy.
-        """
-        if self.library:
-            self.library.fn["set_threads"](int(n_threads))
-
-    # ------------------------------------------------------------------ helpers
-    def _p(self, params) -> np.ndarray:
-        return broadcast(self.parameter_names, self.defaults, params)
-
-    def _numpy_chunks(self, p: np.ndarray, fn, out_shape, dtype=np.float64, axis=0):
-        """Run ``fn(p_chunk) -> array`` over chunks of sets, concatenated along ``axis``."""
-        n = p.shape[1]
-        out = np.empty(out_shape, dtype=dtype)
-        for start in range(0, n, CHUNK):
-            stop = min(start + CHUNK, n)
-            block = fn(np.ascontiguousarray(p[:, start:stop]))
-            index = [slice(None)] * out.ndim
-            index[axis] = slice(start, stop)
-            out[tuple(index)] = block
-        return out
-
-    def _codes(self, p: np.ndarray) -> np.ndarray:
-        n = p.shape[1]
-        if self.library:
-            code = np.empty(n, dtype=np.intc)
-            self.library.fn["validity"](_ptr(p), _ptr(code), n)
-            return code
-        return self._numpy_chunks(p, lambda q: self.module.point(q)[1], (n,), dtype=np.int32)
-
-    # ------------------------------------------------------------------ API
     def validity(self, params):
         """``(valid bool (N,), reason str array (N,))``, reason "" where valid."""
-        code = self._codes(self._p(params))
+        code = self._codes(self.parameter_array(params))
         table = np.array(("",) + self.reasons, dtype=object)
         return code == 0, table[code].astype(str)
-
-    def equilibrium(self, params) -> dict:
-        """Steady state: MAD coordinate name -> (N,) array (NaN for invalid sets)."""
-        p = self._p(params)
-        n, nm = p.shape[1], len(self.mad_names)
-        if self.library:
-            out = np.empty((nm, n))
-            self.library.fn["equilibrium"](_ptr(p), _ptr(out), n)
-        else:
-            def block(q):
-                o = np.empty((nm, q.shape[1]))
-                self.module.equilibrium(q, o)
-                return o
-            out = self._numpy_chunks(p, block, (nm, n), axis=1)
-        return dict(zip(self.mad_names, out))
-
-    def _set_major(self, key: str, params, shape: tuple) -> np.ndarray:
-        p = self._p(params)
-        n = p.shape[1]
-        if self.library:
-            out = np.empty((n, *shape))
-            self.library.fn[key](_ptr(p), _ptr(out), n)
-            return out
-
-        def block(q):
-            o = np.empty((q.shape[1], *shape))
-            getattr(self.module, key)(q, o)
-            return o
-        return self._numpy_chunks(p, block, (n, *shape))
 
     def matrices(self, params):
         """MAD matrices ``(M, D, K)`` of eq. (1), each (N, n, n)."""
@@ -201,57 +147,6 @@ class Evaluator:
     def char_poly(self, params) -> np.ndarray:
         """Monic characteristic-polynomial coefficients ``det(λI - A)``, (N, n_finite + 1), descending."""
         return self._set_major("char_poly", params, (self.n_finite + 1,))
-
-    def eigenvalues(self, params) -> np.ndarray:
-        """Finite eigenvalues, complex (N, n_finite), sorted by descending real part."""
-        p = self._p(params)
-        n, nf = p.shape[1], self.n_finite
-        if self.library:
-            wr, wi = np.empty((n, nf)), np.empty((n, nf))
-            self.library.fn["eigenvalues"](_ptr(p), _ptr(wr), _ptr(wi), n)
-            return wr + 1j * wi
-        return self._numpy_chunks(p, self._numpy_eigenvalues, (n, nf), dtype=np.complex128)
-
-    def _numpy_eigenvalues(self, q: np.ndarray) -> np.ndarray:
-        a = np.empty((q.shape[1], self.n_finite, self.n_finite))
-        code = self.module.state_matrix(q, a)
-        lam = np.full((q.shape[1], self.n_finite), np.nan + 0j)
-        good = code == 0
-        if good.any():
-            lam[good] = numeric.sort_descending(np.linalg.eigvals(a[good]))
-        return lam
-
-    def max_real(self, params) -> np.ndarray:
-        """Largest real part of the finite eigenvalues, (N,) (NaN for invalid sets)."""
-        p = self._p(params)
-        n = p.shape[1]
-        if self.library:
-            out = np.empty(n)
-            self.library.fn["max_real"](_ptr(p), _ptr(out), n)
-            return out
-        return self._numpy_chunks(p, lambda q: self._numpy_eigenvalues(q)[:, 0].real, (n,))
-
-    def is_stable(self, params) -> np.ndarray:
-        """Sign-only stability (Routh-Hurwitz on the characteristic polynomial), bool (N,).
-
-        Invalid sets are reported as not stable (see :meth:`validity` for the reason).
-        """
-        p = self._p(params)
-        n = p.shape[1]
-        if self.library:
-            out = np.empty(n, dtype=np.int8)
-            self.library.fn["is_stable"](_ptr(p), _ptr(out), n)
-            return out == 1
-
-        def block(q):
-            c = np.empty((q.shape[1], self.n_finite + 1))
-            self.module.char_poly(q, c)
-            return numeric.hurwitz_stable(c)
-        return self._numpy_chunks(p, block, (n,), dtype=bool)
-
-    def modes(self, params):
-        """``(freq_hz, damping_ratio)`` per eigenvalue, each (N, n_finite), eigenvalue order."""
-        return numeric.modes(self.eigenvalues(params))
 
     def _states(self, states, p):
         y = np.asarray(states, dtype=np.float64)
@@ -269,24 +164,195 @@ class Evaluator:
 
     def rhs(self, states, params=None) -> np.ndarray:
         """Nonlinear right-hand side y' = f(y, p); ``states`` (n_states,) or (n_states, N)."""
-        y, p, one = self._states(states, self._p(params))
+        y, p, one = self._states(states, self.parameter_array(params))
         out = np.empty_like(y)
-        if self.library:
-            self.library.fn["rhs"](_ptr(y), _ptr(p), _ptr(out), y.shape[1])
-        else:
-            self.module.rhs(y, p, out)
+        self._rhs(y, p, out)
         return out[:, 0] if one else out
 
     def jacobian(self, states, params=None) -> np.ndarray:
         """Jacobian df/dy, (N, n_states, n_states) (or (n_states, n_states) for 1-D states)."""
-        y, p, one = self._states(states, self._p(params))
+        y, p, one = self._states(states, self.parameter_array(params))
         ns = len(self.state_names)
         out = np.empty((y.shape[1], ns, ns))
-        if self.library:
-            self.library.fn["jacobian"](_ptr(y), _ptr(p), _ptr(out), y.shape[1])
-        else:
-            self.module.jacobian(y, p, out)
+        self._jacobian(y, p, out)
         return out[0] if one else out
+
+
+class NumpyEvaluator(GeneratedEvaluator):
+    """The generated NumPy module, over chunks of :data:`CHUNK` sets."""
+
+    backend = "numpy"
+
+    def _chunks(self, p: np.ndarray, fn, out_shape, dtype=np.float64, axis=0):
+        """Run ``fn(p_chunk) -> array`` over chunks of sets, concatenated along ``axis``."""
+        n = p.shape[1]
+        out = np.empty(out_shape, dtype=dtype)
+        for start in range(0, n, CHUNK):
+            stop = min(start + CHUNK, n)
+            block = fn(np.ascontiguousarray(p[:, start:stop]))
+            index = [slice(None)] * out.ndim
+            index[axis] = slice(start, stop)
+            out[tuple(index)] = block
+        return out
+
+    def _codes(self, p: np.ndarray) -> np.ndarray:
+        return self._chunks(p, lambda q: self.module.point(q)[1], (p.shape[1],), dtype=np.int32)
+
+    def _set_major(self, key: str, params, shape: tuple) -> np.ndarray:
+        p = self.parameter_array(params)
+
+        def block(q):
+            o = np.empty((q.shape[1], *shape))
+            getattr(self.module, key)(q, o)
+            return o
+        return self._chunks(p, block, (p.shape[1], *shape))
+
+    def equilibrium(self, params) -> dict:
+        """Steady state: MAD coordinate name -> (N,) array (NaN for invalid sets)."""
+        p = self.parameter_array(params)
+        nm = len(self.mad_names)
+
+        def block(q):
+            o = np.empty((nm, q.shape[1]))
+            self.module.equilibrium(q, o)
+            return o
+        return dict(zip(self.mad_names, self._chunks(p, block, (nm, p.shape[1]), axis=1)))
+
+    def _eigenvalues(self, q: np.ndarray) -> np.ndarray:
+        a = np.empty((q.shape[1], self.n_finite, self.n_finite))
+        code = self.module.state_matrix(q, a)
+        lam = np.full((q.shape[1], self.n_finite), np.nan + 0j)
+        good = code == 0
+        if good.any():
+            lam[good] = sort_descending(np.linalg.eigvals(a[good]))
+        return lam
+
+    def eigenvalues(self, params) -> np.ndarray:
+        """Finite eigenvalues, complex (N, n_finite), sorted by descending real part."""
+        p = self.parameter_array(params)
+        return self._chunks(p, self._eigenvalues, (p.shape[1], self.n_finite), dtype=np.complex128)
+
+    def max_real(self, params) -> np.ndarray:
+        """Largest real part of the finite eigenvalues, (N,) (NaN for invalid sets)."""
+        p = self.parameter_array(params)
+        return self._chunks(p, lambda q: self._eigenvalues(q)[:, 0].real, (p.shape[1],))
+
+    def is_stable(self, params) -> np.ndarray:
+        """Sign-only stability (Routh-Hurwitz on the characteristic polynomial), bool (N,).
+
+        Invalid sets are reported as not stable (see :meth:`validity` for the reason).
+        """
+        p = self.parameter_array(params)
+
+        def block(q):
+            c = np.empty((q.shape[1], self.n_finite + 1))
+            self.module.char_poly(q, c)
+            return numeric.hurwitz_stable(c)
+        return self._chunks(p, block, (p.shape[1],), dtype=bool)
+
+    def _rhs(self, y, p, out):
+        self.module.rhs(y, p, out)
+
+    def _jacobian(self, y, p, out):
+        self.module.jacobian(y, p, out)
+
+    def law_simulate(self, q: np.ndarray, s0: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+        """RK4 of the friction law alone: ``q`` (B, n_q), ``s0`` (B, n_s), ``u`` (B, n_in, T) -> (B, n_s, T).
+
+        Same scheme as the compiled loop, vectorised over the batch.
+        """
+        out = np.empty((u.shape[0], len(self.law_state_names), u.shape[2]))
+        rates, s, qT = self.module.law_rates, s0.T.copy(), q.T.copy()
+        k = [np.empty_like(s) for _ in range(4)]
+        out[:, :, 0] = s.T
+        for t in range(u.shape[2] - 1):
+            u0, u1 = u[:, :, t].T, u[:, :, t + 1].T
+            uh = 0.5 * (u0 + u1)
+            rates(qT, s, u0, k[0])
+            rates(qT, s + 0.5 * dt * k[0], uh, k[1])
+            rates(qT, s + 0.5 * dt * k[1], uh, k[2])
+            rates(qT, s + dt * k[2], u1, k[3])
+            s = s + dt / 6.0 * (k[0] + 2.0 * k[1] + 2.0 * k[2] + k[3])
+            out[:, :, t + 1] = s.T
+        return out
+
+
+class CEvaluator(GeneratedEvaluator):
+    """The compiled library: every batch loop runs inside C (OpenMP where available)."""
+
+    backend = "c"
+
+    def __init__(self, model, folder: Path, library: CLibrary):
+        super().__init__(model, folder)
+        self.library = library
+        self._fn = library.fn
+
+    @property
+    def compiled(self) -> bool:
+        return True
+
+    def set_threads(self, n_threads: int) -> None:
+        """Threads for the C batch loops (0: the OpenMP default, ``OMP_NUM_THREADS``).
+
+        Results do not depend on it: each set is computed by one thread.
+        """
+        self._fn["set_threads"](int(n_threads))
+
+    def _codes(self, p: np.ndarray) -> np.ndarray:
+        code = np.empty(p.shape[1], dtype=np.intc)
+        self._fn["validity"](_ptr(p), _ptr(code), p.shape[1])
+        return code
+
+    def _set_major(self, key: str, params, shape: tuple) -> np.ndarray:
+        p = self.parameter_array(params)
+        out = np.empty((p.shape[1], *shape))
+        self._fn[key](_ptr(p), _ptr(out), p.shape[1])
+        return out
+
+    def equilibrium(self, params) -> dict:
+        """Steady state: MAD coordinate name -> (N,) array (NaN for invalid sets)."""
+        p = self.parameter_array(params)
+        out = np.empty((len(self.mad_names), p.shape[1]))
+        self._fn["equilibrium"](_ptr(p), _ptr(out), p.shape[1])
+        return dict(zip(self.mad_names, out))
+
+    def eigenvalues(self, params) -> np.ndarray:
+        """Finite eigenvalues, complex (N, n_finite), sorted by descending real part."""
+        p = self.parameter_array(params)
+        n, nf = p.shape[1], self.n_finite
+        wr, wi = np.empty((n, nf)), np.empty((n, nf))
+        self._fn["eigenvalues"](_ptr(p), _ptr(wr), _ptr(wi), n)
+        return wr + 1j * wi
+
+    def max_real(self, params) -> np.ndarray:
+        """Largest real part of the finite eigenvalues, (N,) (NaN for invalid sets)."""
+        p = self.parameter_array(params)
+        out = np.empty(p.shape[1])
+        self._fn["max_real"](_ptr(p), _ptr(out), p.shape[1])
+        return out
+
+    def is_stable(self, params) -> np.ndarray:
+        """Sign-only stability (Routh-Hurwitz on the characteristic polynomial), bool (N,).
+
+        Invalid sets are reported as not stable (see :meth:`validity` for the reason).
+        """
+        p = self.parameter_array(params)
+        out = np.empty(p.shape[1], dtype=np.int8)
+        self._fn["is_stable"](_ptr(p), _ptr(out), p.shape[1])
+        return out == 1
+
+    def _rhs(self, y, p, out):
+        self._fn["rhs"](_ptr(y), _ptr(p), _ptr(out), y.shape[1])
+
+    def _jacobian(self, y, p, out):
+        self._fn["jacobian"](_ptr(y), _ptr(p), _ptr(out), y.shape[1])
+
+    def law_simulate(self, q: np.ndarray, s0: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+        """RK4 of the friction law alone in C: ``q`` (B, n_q), ``s0`` (B, n_s), ``u`` (B, n_in, T) -> (B, n_s, T)."""
+        out = np.empty((u.shape[0], len(self.law_state_names), u.shape[2]))
+        self._fn["law_simulate"](q.ctypes.data, s0.ctypes.data, u.ctypes.data, u.shape[2], float(dt),
+                                 out.ctypes.data, u.shape[0])
+        return out
 
 
 def _library(model, folder: Path, backend: str) -> CLibrary | None:
@@ -306,10 +372,10 @@ def _library(model, folder: Path, backend: str) -> CLibrary | None:
         return None
 
 
-def make_evaluator(model, backend: str = "auto") -> Evaluator:
+def make_evaluator(model, backend: str = "auto") -> GeneratedEvaluator:
     """Evaluator for ``model`` on ``backend`` ("auto" | "c" | "numpy")."""
     if backend not in BACKENDS:
         raise UserError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
     folder = generated_location(model)
     library = _library(model, folder, backend)
-    return Evaluator(model, folder, "c" if library else "numpy", library)
+    return CEvaluator(model, folder, library) if library else NumpyEvaluator(model, folder)

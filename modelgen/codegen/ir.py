@@ -127,7 +127,7 @@ def char_poly_function(A: sp.Matrix, subs: dict) -> Function:
 
 
 def build_ir(sym) -> ModelIR:
-    """Build the :class:`ModelIR` of a :class:`modelgen.symbolic.SymbolicModel`."""
+    """Build the :class:`ModelIR` of a :class:`modelgen.symbolic.derive.SymbolicModel`."""
     law = sym.friction_law
     params = tuple(sym.params)
     p = _slots("p", params)

@@ -1,14 +1,8 @@
-"""NumPy counterparts of the C kernel: eigenvalue ordering, Routh-Hurwitz, modal data."""
+"""NumPy counterpart of the C kernel's Routh-Hurwitz stability test."""
 
 from __future__ import annotations
 
 import numpy as np
-
-
-def sort_descending(lam: np.ndarray) -> np.ndarray:
-    """Sort each row of complex ``lam`` (N, n) by descending real part, then imaginary part."""
-    order = np.lexsort((-lam.imag, -lam.real), axis=-1)
-    return np.take_along_axis(lam, order, axis=-1)
 
 
 def hurwitz_stable(c: np.ndarray) -> np.ndarray:
@@ -37,8 +31,3 @@ def hurwitz_stable(c: np.ndarray) -> np.ndarray:
         ok &= row1[:, 0] > 0
     return ok
 
-
-def modes(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Modal frequency |Im λ| / 2π (Hz) and damping ratio -Re λ / |λ| for every eigenvalue."""
-    with np.errstate(all="ignore"):
-        return np.abs(lam.imag) / (2.0 * np.pi), -lam.real / np.abs(lam)

@@ -30,6 +30,7 @@ def command(data, model, out, columns, jobs, refine, alpha_mu, alpha_T):
     import os
     from pathlib import Path
 
+    from ..atomic import atomic_path
     from ..data import default_procedure, open_procedure, parse_column_mapping
     from ..errors import UserError
     from ..identify.fit import FitOptions, fit_procedure, parameter_rows, prepare
@@ -64,13 +65,11 @@ def command(data, model, out, columns, jobs, refine, alpha_mu, alpha_T):
         raise UserError(f"cannot create output directory: {exc.strerror}", source=str(out_dir)) from None
     target = out_dir / "parameters.csv"
     fields = list(rows[0]) if rows else ["application", "law", "status", "reason"]
-    tmp = target.with_suffix(".csv.tmp")
-    with open(tmp, "w", newline="") as fh:
+    with atomic_path(target) as tmp, open(tmp, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=fields)
         writer.writeheader()
         for row in rows:
             writer.writerow({k: (f"{v:.10g}" if isinstance(v, float) else v) for k, v in row.items()})
-    os.replace(tmp, target)
     counts = {s: sum(f.status == s for f in fits) for s in ("ok", "non-identifiable", "failed")}
     click.echo(f"fitted {law.name} to {len(fits)} applications "
                f"({counts['ok']} ok, {counts['non-identifiable']} non-identifiable, {counts['failed']} failed)"

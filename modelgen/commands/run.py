@@ -65,13 +65,13 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, mc, alphas
     with make_executor(workers=workers, scheduler=scheduler) as executor:
         result = run_study(data, parse_column_mapping(columns) or None, options, executor, stages)
     with stages.stage("report"):
-        from ..uq.study import model_by_name
+        from .. import registry
 
-        equations = {n: model_equations(model_by_name(n)) for n in result.models}
+        equations = {n: model_equations(registry.model(n)) for n in result.models}
         result.summary["provenance"]["timings"] = stages.timings
         write_outputs(result, out_dir, equations)
     stages.timings["total"] = stages.total()
-    from ..report.atomic import write_text
+    from ..atomic import write_text
     from ..report.write import summary_json
 
     write_text(f"{out_dir}/summary.json", summary_json(result.summary))

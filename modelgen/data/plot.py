@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import atomic_path
 from ..errors import UserError
 
 
@@ -76,10 +77,8 @@ def plot_procedure(procedure, out, bins: int = 4000) -> Path:
     axes[-1].set_xlabel("sample number")
     fig.tight_layout()
     try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_name(f".{out.name}.tmp.png")
-        fig.savefig(tmp, dpi=110)
-        tmp.replace(out)
+        with atomic_path(out) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
     except OSError as exc:
         raise UserError(f"cannot write plot: {exc.strerror or exc}", source=str(out)) from None
     finally:

@@ -80,6 +80,7 @@ class LawSimulator:
     def _generated_simulator(self):
         """(simulate_law, model) of the code generator, or False when unavailable."""
         if self._generated is None:
+            from modelgen import registry
             from modelgen.codegen import simulate as generated
             from modelgen.errors import UserError
 
@@ -88,7 +89,7 @@ class LawSimulator:
             except UserError:  # a law no shipped model carries: NumPy path
                 self._generated = False
                 return self._generated
-            compiled = getattr(generated.evaluator_for(model, "auto"), "library", None)
+            compiled = getattr(registry.evaluator(model, "auto"), "compiled", False)
             # without the compiled loop the exact NumPy discretisation below is faster
             self._generated = (generated.simulate_law, model) if compiled else False
         return self._generated

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from . import figures as F
-from .atomic import write_bytes, write_text
+from ..atomic import write_bytes, write_text
 from .html import FigureItem, render
 
 _BASE_COLUMNS = ["model", "application", "status", "reason", "mu_mean", "mu_min", "mu_max",

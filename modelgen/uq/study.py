@@ -31,7 +31,8 @@ import numpy as np
 from . import bootstrap, cdf, fuzzy
 from .executor import Executor, chunks
 from .progress import Stages
-from .tasks import AppRecord, evaluator_for, fit_chunk, law_of, mc_chunk, model_by_name, prepared_law
+from .. import registry
+from .tasks import AppRecord, fit_chunk, law_of, mc_chunk, prepared_law
 
 DEFAULT_MODELS = ("hoffmann_coulomb", "hoffmann_ostermeyer")
 MC_CHUNK = 20000
@@ -101,8 +102,8 @@ def label_of(model) -> str:
 
 def reference_power(model_name: str, backend: str) -> float:
     """|F_n0 * v_belt| of the model's equilibrium at its default parameters (model units)."""
-    model = model_by_name(model_name)
-    ev = evaluator_for(model_name, backend)
+    model = registry.model(model_name)
+    ev = registry.evaluator(model_name, backend)
     eq = ev.equilibrium({})
     p = model.parameters
     f_n0 = -p["k2"] * float(np.asarray(eq["x2"]).ravel()[0])
@@ -111,7 +112,7 @@ def reference_power(model_name: str, backend: str) -> float:
 
 def _model_units(model_name: str, params: dict, s: float) -> dict:
     """Law parameters name -> (N,) from tribometer to model units (scale factor ``s``)."""
-    if not law_of(model_by_name(model_name)).states:
+    if not law_of(registry.model(model_name)).states:
         return dict(params)
     from ..data import scaling
 
@@ -123,12 +124,12 @@ def _max_real(model_name: str, backend: str, params: dict) -> np.ndarray:
     n = len(next(iter(params.values())))
     if n == 0:
         return np.empty(0)
-    ev = evaluator_for(model_name, backend)
+    ev = registry.evaluator(model_name, backend)
     return np.asarray(ev.max_real(params), dtype=np.float64).reshape(n)
 
 
 def _validity_reasons(model_name: str, backend: str, params: dict) -> np.ndarray:
-    ev = evaluator_for(model_name, backend)
+    ev = registry.evaluator(model_name, backend)
     _, reason = ev.validity(params)
     return np.asarray(reason, dtype=object)
 
@@ -137,7 +138,7 @@ def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s: float |
     """Max Re on every band grid point of every usable application (one batched evaluator
     call), the nominal and bounding curves; an application whose fitted law has no valid
     equilibrium is marked failed with the evaluator's reason."""
-    model = model_by_name(name)
+    model = registry.model(name)
     law = law_of(model)
     names = tuple(str(p) for p in law.params)
     dim = 2 if law.states else 1
@@ -322,15 +323,15 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
     stages = stages or Stages(quiet=True)
     executor = executor or Executor()
     with stages.stage("models"):
-        sources = {model_by_name(given).name: str(given) for given in options.models}
+        sources = {registry.model(given).name: str(given) for given in options.models}
         if len(sources) < len(options.models):
             from ..errors import UserError
 
             raise UserError("--models names the same model twice")
         options = replace(options, models=tuple(sources))
-        models = {n: model_by_name(n) for n in options.models}
+        models = {n: registry.model(n) for n in options.models}
         for n in options.models:
-            evaluator_for(n, options.backend)
+            registry.evaluator(n, options.backend)
         stateful = [n for n, m in models.items() if law_of(m).states]
     with stages.stage("data"):
         from ..data import default_procedure, open_procedure
@@ -397,7 +398,7 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
             "options": {"alphas": [float(a) for a in fuzzy.check_alphas(options.alphas)],
                         "n_boot": options.n_boot, "ci_level": options.ci_level, "mc": options.mc,
                         "chunk_size": options.chunk_size, "backend": options.backend},
-            "evaluators": {n: str(getattr(evaluator_for(n, options.backend), "backend", options.backend))
+            "evaluators": {n: str(getattr(registry.evaluator(n, options.backend), "backend", options.backend))
                            for n in options.models},
             "executor": executor.describe(),
             "timings": stages.timings,

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import registry
 from . import fuzzy
 
 
@@ -38,21 +39,6 @@ class AppRecord:
     trace: dict | None = None
 
 
-_MODEL_CACHE: dict = {}
-
-
-def model_by_name(name: str):
-    """The loaded model (shipped name or path), once per process; also cached under its
-    model name, so a model given by path is found by name afterwards."""
-    if name not in _MODEL_CACHE:
-        from ..model import load_model
-
-        model = load_model(name)
-        _MODEL_CACHE[name] = model
-        _MODEL_CACHE.setdefault(model.name, model)
-    return _MODEL_CACHE[name]
-
-
 def law_of(model):
     """The model's friction law (symbolic)."""
     return model.symbolic.friction_law
@@ -66,7 +52,7 @@ def prepared_law(name: str):
     if name not in _PREPARED:
         from ..identify.fit import prepare
 
-        _PREPARED[name] = prepare(law_of(model_by_name(name)))
+        _PREPARED[name] = prepare(law_of(registry.model(name)))
     return _PREPARED[name]
 
 
@@ -169,16 +155,6 @@ def mc_chunk(task: tuple) -> np.ndarray:
     rng = np.random.default_rng(np.random.SeedSequence(list(seed_words)))
     z = rng.multivariate_normal(mean, cov, size=int(n), method="cholesky")
     z[:, log_mask] = np.exp(z[:, log_mask])
-    ev = evaluator_for(model_name, backend)
+    ev = registry.evaluator(model_name, backend)
     return np.asarray(ev.max_real({k: z[:, j] for j, k in enumerate(names)}), dtype=np.float64)
 
-
-_EV_CACHE: dict = {}
-
-
-def evaluator_for(model_name: str, backend: str):
-    """The model's evaluator for ``backend``, once per process (builds code if stale)."""
-    key = (model_name, backend)
-    if key not in _EV_CACHE:
-        _EV_CACHE[key] = model_by_name(model_name).evaluator(backend=backend)
-    return _EV_CACHE[key]

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import sympy as sp
 
 from . import expressions
-from .errors import ModelFileError
+from ..errors import ModelFileError
 from .spec import ModelSpec
 
 #: bump when the derivation changes; part of the on-disk cache key

@@ -27,7 +27,7 @@ from __future__ import annotations
 import ast
 from collections.abc import Callable, Container, Mapping
 
-from .errors import ModelFileError
+from ..errors import ModelFileError
 
 #: function name in a model file -> (sympy constructor name, number of arguments; None = 2+)
 FUNCTIONS: dict[str, tuple[str, int | None]] = {

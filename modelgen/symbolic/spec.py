@@ -12,7 +12,7 @@ Three kinds of file (see ``docs/model-files.md``):
 * a **composed model** (``[model]``): name, title, ``mechanics`` and ``friction`` paths
   (relative to the composed file) and optional ``[defaults]`` overrides.
 
-Every expression is parsed by :mod:`modelgen.expressions` (never evaluated); every
+Every expression is parsed by :mod:`modelgen.symbolic.expressions` (never evaluated); every
 mistake is a one-line :class:`ModelFileError` naming the file and the key. No sympy is
 imported here, so loading a model is fast.
 """
@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import expressions
-from .errors import ModelFileError
+from ..errors import ModelFileError
 
 _IDENT_HINT = "letters, digits and '_', not starting with a digit or '_', not a Python keyword"
 

@@ -1,0 +1,83 @@
+"""The evaluator protocol every backend implements (reference, generated NumPy and C, ...).
+
+An evaluator answers questions about one model at many parameter sets at once.
+Parameters are a mapping name -> scalar or 1-D array (:func:`modelgen.parameters.broadcast`;
+missing names take the model's defaults); ``N`` is the number of sets. Sets without a
+valid steady state give NaN in every numeric output (see :meth:`Evaluator.validity` for
+the reason), never an exception.
+
+Shapes: ``n`` MAD coordinates, ``n_finite`` finite eigenvalues.
+"""
+
+from __future__ import annotations
+
+import abc
+
+import numpy as np
+
+from .parameters import broadcast
+
+
+class Evaluator(abc.ABC):
+    """Base of every evaluator.
+
+    Subclasses set ``backend``, ``parameter_names`` (ordered), ``defaults``
+    (name -> float) and ``n_finite``, and implement the abstract methods.
+    """
+
+    backend: str = ""
+    parameter_names: tuple[str, ...] = ()
+    defaults: dict[str, float] = {}
+    n_finite: int = 0
+
+    def __repr__(self) -> str:
+        name = getattr(getattr(self, "model", None), "name", "?")
+        return f"<modelgen evaluator {name!r} backend={self.backend!r}>"
+
+    def parameter_array(self, params) -> np.ndarray:
+        """Parameter sets as one component-major float64 array (n_parameters, N)."""
+        return broadcast(self.parameter_names, self.defaults, params)
+
+    @abc.abstractmethod
+    def validity(self, params) -> tuple[np.ndarray, np.ndarray]:
+        """``(valid bool (N,), reason str (N,))``, the reason "" where valid."""
+
+    @abc.abstractmethod
+    def equilibrium(self, params) -> dict[str, np.ndarray]:
+        """Steady state: MAD coordinate name -> (N,) (NaN where invalid)."""
+
+    @abc.abstractmethod
+    def matrices(self, params):
+        """MAD matrices ``(M, D, K)`` of the paper's eq. (1) at the steady state, each (N, n, n)."""
+
+    @abc.abstractmethod
+    def eigenvalues(self, params) -> np.ndarray:
+        """Finite eigenvalues, complex (N, n_finite), sorted by descending real part."""
+
+    def max_real(self, params) -> np.ndarray:
+        """Largest real part of the finite eigenvalues, (N,); stable iff < 0."""
+        return np.ascontiguousarray(self.eigenvalues(params)[:, 0].real)
+
+    def is_stable(self, params) -> np.ndarray:
+        """bool (N,): every finite eigenvalue has a negative real part (False where invalid)."""
+        with np.errstate(invalid="ignore"):
+            return self.max_real(params) < 0
+
+    def modes(self, params) -> tuple[np.ndarray, np.ndarray]:
+        """``(frequency Hz, damping ratio)`` per eigenvalue, each (N, n_finite), eigenvalue order."""
+        return modal_data(self.eigenvalues(params))
+
+    def set_threads(self, n_threads: int) -> None:  # noqa: B027  (optional hook, no-op by default)
+        """Threads for backends that run in parallel; results never depend on it."""
+
+
+def sort_descending(lam: np.ndarray) -> np.ndarray:
+    """Sort each row of complex ``lam`` (N, n) by descending real part, then imaginary part."""
+    order = np.lexsort((-lam.imag, -lam.real), axis=-1)
+    return np.take_along_axis(lam, order, axis=-1)
+
+
+def modal_data(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Modal frequency |Im λ| / 2π (Hz) and damping ratio -Re λ / |λ| for every eigenvalue."""
+    with np.errstate(all="ignore"):
+        return np.abs(lam.imag) / (2.0 * np.pi), -lam.real / np.abs(lam)

@@ -1,0 +1,59 @@
+"""The per-process registry of loaded models and their evaluators.
+
+Loading a model (reading its files, deriving it or reading the derivation cache) and
+building its evaluator (generating code, compiling or loading the library) are done once
+per process and kept here; every caller (the study, its executor tasks, the law
+simulator, the CLI) asks this module instead of keeping a cache of its own. Workers of
+an executor fill their own registry on first use, so tasks carry names or paths only.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+_MODELS: dict[str, object] = {}
+_EVALUATORS: dict[tuple, object] = {}
+
+
+def model(name_or_path):
+    """The loaded :class:`~modelgen.model.Model` of a shipped name or a model-file path.
+
+    A model loaded by path is afterwards also found by its model name. A model object
+    passed in is returned as it is.
+    """
+    from .model import Model, load_model
+
+    if isinstance(name_or_path, Model):
+        return name_or_path
+    key = str(name_or_path)
+    if key not in _MODELS:
+        loaded = load_model(name_or_path)
+        _MODELS[key] = loaded
+        _MODELS.setdefault(loaded.name, loaded)
+    return _MODELS[key]
+
+
+def evaluator(name_or_model, backend: str = "auto"):
+    """The model's evaluator for ``backend`` (built, generated or compiled once per process)."""
+    loaded = model(name_or_model)
+    key = (loaded.name, loaded.spec.hash, str(Path(loaded.path)), backend)
+    if key not in _EVALUATORS:
+        _EVALUATORS[key] = loaded.evaluator(backend=backend)
+    return _EVALUATORS[key]
+
+
+def model_with_law(law_name: str):
+    """A shipped model whose friction law is named ``law_name`` and has states, or None."""
+    from .model import shipped_models
+
+    for name in shipped_models():
+        candidate = model(name)
+        if candidate.spec.law.name == law_name and candidate.spec.law.states:
+            return candidate
+    return None
+
+
+def clear() -> None:
+    """Forget every loaded model and evaluator (tests; files changed on disk)."""
+    _MODELS.clear()
+    _EVALUATORS.clear()
