@@ -111,11 +111,11 @@ def cache_path(spec: ModelSpec) -> Path:
     import sympy
 
     from .symbolic import derive as symbolic
-    from .symbolic import expressions
+    from .symbolic import expressions, similarity
     from .symbolic import spec as spec_module
 
     code = hashlib.sha256()
-    for module in (symbolic, expressions, spec_module):
+    for module in (symbolic, expressions, spec_module, similarity):
         code.update(Path(module.__file__).read_bytes())
     key = (f"{spec.name}-{spec.hash[:16]}-v{symbolic.SYMBOLIC_VERSION}-{code.hexdigest()[:12]}"
            f"-sympy{sympy.__version__}.pickle")

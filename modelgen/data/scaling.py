@@ -1,18 +1,24 @@
-"""Mapping between tribometer units and the minimal model's friction power |r|.
+"""Tribometer -> model similarity of a friction law, read from its model files.
 
-On the tribometer the Ostermeyer law is driven by ``P = |F_n * v|`` in W (N·m/s) and the
-fitted parameters are in tribometer units. The minimal model drives the same law with
-``|r| = |F_n * v_r|`` in its own units (about 7.5 at the default mechanics). The map is a
-single scale factor ``s = r_ref_model / P_ref``: the model's ``|r| = s * P``, where
-``P_ref`` is the procedure's reference power (the median over applications of the mean
-``|F_n v|`` of each application) and ``r_ref_model`` the model's ``|F_n v_belt|`` at its
-operating point (passed in by the caller).
+A law identified on a tribometer runs in the brake model at a different operating point.
+The law file's ``[similarity]`` names the matched law-level quantity ``q`` (an expression
+of the law's inputs, e.g. the friction power ``abs(F_n*v_r)``) and, per parameter and
+state, its exponents (see ``docs/model-files.md``). The mechanics file's
+``[operating_point]`` names the contact quantities whose steady-state values are the law's
+inputs in the model. With
 
-Under ``r -> s * r`` the law keeps its trajectories exactly when
-``alpha -> alpha / s``, ``beta -> s * beta``, ``gamma -> s * gamma``,
-``epsilon -> epsilon / s``, with ``delta`` and ``T0`` unchanged. Hence the steady state at
-the model's operating point equals ``gamma * (T0 + epsilon * P_ref) / (beta + P_ref)`` in
-tribometer units.
+    s = q_model / q_ref
+
+(``q_model``: ``q`` at the model's operating point, default parameters; ``q_ref``: the
+procedure's reference value, by default the median over usable applications of each
+application's mean ``q`` on the measured inputs), a parameter's model value is
+``p * s**e_quantity``. The ``time`` exponents scale the law's rates relative to the
+mechanics: rates ``f`` times faster map ``p -> p * f**(-e_time)``.
+
+A law with inputs and without ``[similarity]`` is refused with one line when the study
+needs the map (never passed through unscaled); a law without inputs (Coulomb) needs none.
+The declarations are checked for invariance when the model is derived
+(:mod:`modelgen.symbolic.similarity`).
 """
 
 from __future__ import annotations
@@ -21,43 +27,140 @@ from pathlib import Path
 
 import numpy as np
 
-#: exponent of s in each law parameter's model value: p_model = p * s**k
-SCALE_EXPONENT = {"alpha": -1, "beta": 1, "gamma": 1, "delta": 0, "epsilon": -1, "T0": 0}
+from ..errors import UserError
+
+#: dimensions a similarity exponent can refer to (``[similarity.exponents]``)
+DIMENSIONS = ("quantity", "time")
 
 
-def scale_factor(r_ref_model: float, p_ref: float) -> float:
-    """s = r_ref_model / P_ref (model |r| per W of tribometer friction power)."""
-    if not (p_ref > 0 and r_ref_model > 0):
-        raise ValueError(f"reference powers must be positive (model {r_ref_model}, tribometer {p_ref})")
-    return float(r_ref_model) / float(p_ref)
+def needs_similarity(law) -> bool:
+    """True when the law's parameters can depend on the operating point (it has inputs)."""
+    return bool(law.inputs)
 
 
-def to_model_units(params: dict, s: float) -> dict:
-    """Ostermeyer parameters from tribometer to model units (other entries unchanged).
+def require_similarity(law) -> dict:
+    """The law's similarity declaration, or a one-line refusal naming the law file."""
+    if law.similarity is None:
+        raise UserError(f"friction law {law.name!r} has inputs ({', '.join(s.name for s in law.inputs)}) but "
+                        "declares no [similarity]: the study cannot map its tribometer parameters to the model "
+                        "(declare the matched quantity and every parameter's exponents, docs/model-files.md)",
+                        source=law.source or None)
+    return law.similarity
 
-    Values may be floats or arrays (broadcast). Returns a new dict.
+
+def to_model_units(params: dict, s, law, time_factor=1.0) -> dict:
+    """Law parameters from tribometer to model units.
+
+    ``params``: name -> float or array (other names pass unchanged); ``s``: the quantity
+    scale factor (scalar, or an array broadcasting against the values, e.g. one per
+    application); ``time_factor``: rates this many times faster (1: unchanged);
+    ``law``: a ``FrictionLaw``. A law without inputs is returned unchanged.
     """
-    return {k: (v * s ** SCALE_EXPONENT[k] if k in SCALE_EXPONENT else v) for k, v in params.items()}
+    if not needs_similarity(law):
+        return dict(params)
+    exps = require_similarity(law)["exponents"]
+    out = {}
+    for name, value in params.items():
+        e = exps.get(name)
+        if e is None:
+            out[name] = value
+            continue
+        factor = np.asarray(s, dtype=np.float64) ** e["quantity"]
+        if time_factor != 1.0 or e["time"]:
+            factor = factor * np.asarray(time_factor, dtype=np.float64) ** (-e["time"])
+        out[name] = value * factor if np.ndim(factor) or np.ndim(value) else value * float(factor)
+    return out
 
 
-def to_tribometer_units(params: dict, s: float) -> dict:
+def to_tribometer_units(params: dict, s, law, time_factor=1.0) -> dict:
     """Inverse of :func:`to_model_units`."""
-    return to_model_units(params, 1.0 / s)
+    return to_model_units(params, 1.0 / np.asarray(s, dtype=np.float64), law, 1.0 / np.asarray(time_factor))
 
 
-def steady_state(params: dict, power) -> tuple:
-    """Ostermeyer steady state (mu, T_p) at |r| = power (same units as params)."""
-    power = np.abs(np.asarray(power, dtype=float))
-    T = params["T0"] + params["epsilon"] * power
-    return params["gamma"] * T / (params["beta"] + power), T
+def scale_factor(q_model: float, q_ref: float) -> float:
+    """s = q_model / q_ref (both of the same matched quantity)."""
+    if not (q_ref > 0 and q_model > 0):
+        raise ValueError(f"matched quantities must be positive (model {q_model}, tribometer {q_ref})")
+    return float(q_model) / float(q_ref)
+
+
+def matched_quantity(law):
+    """``q(inputs)`` as a NumPy function of the law's inputs (keyword arrays by input name)."""
+    import sympy
+
+    expr = require_similarity(law)["quantity"]
+    fn = sympy.lambdify(list(law.inputs), expr, modules="numpy")
+    names = [s.name for s in law.inputs]
+    return lambda values: np.asarray(fn(*(values[n] for n in names)), dtype=np.float64)
+
+
+def application_quantity(app, law, quantity=None) -> float:
+    """Mean of the matched quantity over one application's measured inputs (NaN if unusable)."""
+    if getattr(app, "status", "ok") != "ok":
+        return float("nan")
+    quantity = quantity or matched_quantity(law)
+    values = {}
+    for sym in law.inputs:
+        column = law.measured.get(sym.name, sym.name)
+        if not hasattr(app, column):
+            raise UserError(f"key 'measured.{sym.name}': column {column!r} is not a measured signal",
+                            source=law.source or None)
+        values[sym.name] = np.asarray(getattr(app, column), dtype=np.float64)
+    q = quantity(values)
+    q = q[np.isfinite(q)]
+    return float(np.mean(q)) if q.size else float("nan")
+
+
+def reference_value(per_application) -> float:
+    """q_ref: the median of the per-application means (non-finite ones left out)."""
+    values = np.asarray(per_application, dtype=np.float64)
+    values = values[np.isfinite(values)]
+    if not values.size:
+        raise ValueError("no application with a finite mean of the matched quantity")
+    return float(np.median(values))
+
+
+def operating_point(model, backend: str = "auto") -> dict:
+    """The model's operating point at its default parameters.
+
+    Returns ``{"inputs": contact quantity -> value, "q": matched quantity there}`` from the
+    mechanics' ``[operating_point]`` at the steady state of the evaluator.
+    """
+    import sympy
+
+    from .. import registry
+
+    symbolic = model.symbolic
+    law = symbolic.friction_law
+    if symbolic.operating_point is None:
+        raise UserError(f"mechanics of {model.name!r} declares no [operating_point]: the study does not know "
+                        "where to evaluate the friction law (docs/model-files.md)",
+                        source=str(model.spec.mechanics.path))
+    missing = [s.name for s in law.inputs if s.name not in symbolic.operating_point]
+    if missing:
+        raise UserError(f"key 'operating_point.quantities': the law uses {missing[0]!r}, which the operating "
+                        f"point does not list", source=str(model.spec.mechanics.path))
+    eq = registry.evaluator(model, backend).equilibrium({})
+    namespace = {f"{name}_0": float(np.asarray(value).ravel()[0]) for name, value in eq.items()}
+    namespace.update(model.parameters)
+    inputs = {}
+    for name, expr in symbolic.operating_point.items():
+        symbols = sorted(expr.free_symbols, key=lambda x: x.name)
+        fn = sympy.lambdify(symbols, expr, modules="numpy")
+        inputs[name] = float(fn(*(namespace[s.name] for s in symbols)))
+    out = {"inputs": inputs}
+    if law.similarity is not None:
+        out["q"] = float(matched_quantity(law)({k: np.float64(inputs[k]) for k in (s.name for s in law.inputs)}))
+    return out
 
 
 def reference_power(procedure_or_truth) -> float:
-    """P_ref, W: median over applications of the mean |F_n v| of each application.
+    """P_ref, W: median over applications of the mean measured |F_n v| of each application.
 
-    Accepts a :class:`~modelgen.data.read.Procedure` (failed applications excluded), a
-    ground-truth dict from :func:`~modelgen.data.synth.read_truth` (mean of the
-    noise-free power), a path to either file, or an array of per-application mean powers.
+    The reader's friction-power summary (``ApplicationSummary.mean_power``), reported by
+    ``modelgen data info``. Accepts a :class:`~modelgen.data.read.Procedure` (failed
+    applications excluded), a ground-truth dict from :func:`~modelgen.data.synth.read_truth`,
+    a path to either file, or an array of per-application mean powers.
     """
     from .read import Procedure, open_procedure
 
@@ -75,8 +178,7 @@ def reference_power(procedure_or_truth) -> float:
         values = obj["mean_power"]
     else:
         values = obj
-    values = np.asarray(values, dtype=float)
-    values = values[np.isfinite(values)]
-    if not values.size:
-        raise ValueError("no application with a finite mean power")
-    return float(np.median(values))
+    try:
+        return reference_value(values)
+    except ValueError:
+        raise ValueError("no application with a finite mean power") from None

@@ -27,7 +27,8 @@ import sympy as sp
 
 from . import expressions
 from ..errors import ModelFileError
-from .spec import ModelSpec
+from .similarity import check_similarity
+from .spec import FitSpec, ModelSpec
 
 #: bump when the derivation changes; part of the on-disk cache key
 SYMBOLIC_VERSION = 1
@@ -40,6 +41,14 @@ class FrictionLaw:
     ``rates``: Matrix (n_states, 1) of d(states)/dt in states, inputs and params;
     ``coefficient``: the coefficient of friction (a state or a parameter expression);
     ``measured``: symbol name -> measurement column.
+    ``outputs``: compared output name -> (measurement column, sympy expression in states,
+    inputs and params) — every measured state and the coefficient (``LawSpec.outputs``);
+    ``bands``: the outputs that carry model-error bands, in order;
+    ``similarity``: None (not declared) or {"quantity": sympy expression of the inputs,
+    "text": as written, "exponents": name -> {"quantity": e, "time": e}};
+    ``fit``: the law file's :class:`~modelgen.symbolic.spec.FitSpec`;
+    ``defaults``: parameter name -> default value (the composed model's overrides applied);
+    ``units``: parameter and state name -> unit text; ``source``: the law file's path.
     """
 
     name: str
@@ -51,6 +60,25 @@ class FrictionLaw:
     coefficient: sp.Expr
     measured: dict[str, str]
     definitions: dict = field(default_factory=dict)
+    outputs: dict = field(default_factory=dict)
+    bands: tuple = ()
+    similarity: dict | None = None
+    fit: FitSpec = field(default_factory=FitSpec)
+    defaults: dict = field(default_factory=dict)
+    units: dict = field(default_factory=dict)
+    source: str = ""
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.params)
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.states)
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.inputs)
 
 
 @dataclass
@@ -93,6 +121,10 @@ class SymbolicModel:
     # (eq. symbol, coefficients highest power first) of the polynomial the chain starts from
     equilibrium_polynomial: tuple | None = None
     parameter_defaults: dict = field(default_factory=dict)  # Symbol -> default value
+    # contact quantity -> expression in params and equilibrium symbols (velocities zero)
+    # at the mechanics' declared operating point; None when it declares none
+    operating_point: dict | None = None
+    operating_point_description: str = ""
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
@@ -155,8 +187,13 @@ def derive(spec: ModelSpec) -> SymbolicModel:
     law_obj = FrictionLaw(
         name=law.name, title=law.title, params=tuple(psym[n] for n in law.parameters), states=fstates,
         inputs=inputs, rates=rates_law, coefficient=coefficient_law, measured=dict(law.measured),
-        definitions=law_defs,
+        definitions=law_defs, outputs=_outputs(law, ns_law, coefficient_law), bands=tuple(law.bands),
+        similarity=_similarity(law, ns_law), fit=law.fit,
+        defaults={name: spec.parameters[name].default for name in law.parameters},
+        units={**{n: p.unit for n, p in law.parameters.items()}, **{s.name: s.unit for s in law.states}},
+        source=str(law.path),
     )
+    check_similarity(law_obj)
 
     def mech_expr(tree, contact_values):
         ns = dict(ns_mech)
@@ -243,6 +280,10 @@ def derive(spec: ModelSpec) -> SymbolicModel:
     }
     coupling = {key: _tidy(value) for key, value in coupling.items()}
 
+    operating_point = None
+    if mech.operating_point is not None:
+        operating_point = {name: _tidy(contact[name].subs(at_rest).subs(to_eq))
+                           for name in mech.operating_point.quantities}
     return SymbolicModel(
         name=spec.name, params=params, coords=coords, velocities=velocities, algebraic=algebraic,
         friction_states=fstates, mad_coords=mad, states=states, rhs=rhs, equilibrium_symbols=eq_syms,
@@ -252,8 +293,23 @@ def derive(spec: ModelSpec) -> SymbolicModel:
         equations={"masses": masses, "forces": forces, "residuals": residuals, "coefficient": coefficient,
                    "rates": rates},
         equilibrium_notes=notes, equilibrium_chain=chain, equilibrium_polynomial=polynomial,
-        parameter_defaults=defaults,
+        parameter_defaults=defaults, operating_point=operating_point,
+        operating_point_description=mech.operating_point.description if mech.operating_point else "",
     )
+
+
+def _outputs(law, ns_law, coefficient_law) -> dict:
+    """Output name -> (column, expression): measured states and the coefficient."""
+    states = {s.name for s in law.states}
+    return {name: (column, ns_law[name] if name in states else coefficient_law)
+            for name, column in law.outputs().items()}
+
+
+def _similarity(law, ns_law) -> dict | None:
+    if law.similarity is None:
+        return None
+    return {"quantity": expressions.to_sympy(law.similarity.quantity, ns_law), "text": law.similarity.text,
+            "exponents": {k: dict(v) for k, v in law.similarity.exponents.items()}}
 
 
 def _contact_coords(contact, coords, velocities) -> set:

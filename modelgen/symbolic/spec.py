@@ -5,10 +5,13 @@ Three kinds of file (see ``docs/model-files.md``):
 * a **mechanics** file (``[mechanics]``): parameters, definitions, coordinates with a
   mass and a force expression, the contact quantities it provides (``[contact]``), the
   friction coefficient it needs from a law (``[friction] coefficient``), algebraic
-  coordinates with a residual, and validity conditions;
+  coordinates with a residual, validity conditions and the operating point the study
+  evaluates (``[operating_point]``);
 * a **friction-law** file (``[law]``): parameters, definitions, first-order states with
   rate expressions, the contact quantities it uses (``inputs``), the coefficient it
-  supplies and the measurement-column mapping (``[measured]``);
+  supplies, the measurement-column mapping (``[measured]``), the tribometer -> model
+  similarity (``[similarity]``), identification settings (``[fit]``) and the outputs
+  that carry model-error bands (``[uncertainty]``);
 * a **composed model** (``[model]``): name, title, ``mechanics`` and ``friction`` paths
   (relative to the composed file) and optional ``[defaults]`` overrides.
 
@@ -96,6 +99,63 @@ class Quantity:
 
 
 @dataclass(frozen=True)
+class OperatingPoint:
+    """Where the study evaluates the model (mechanics ``[operating_point]``).
+
+    quantities: contact quantities whose values at the model's steady state (velocities
+    zero, default parameters) are the friction law's inputs at the operating point;
+    description: one line for the report.
+    """
+
+    quantities: tuple[str, ...]
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class Similarity:
+    """Tribometer -> model similarity of a friction law (law ``[similarity]``).
+
+    quantity: tree of the matched law-level quantity (an expression of the inputs and of
+    definitions that use only inputs), ``text`` as written. The scale factor is
+    ``s = quantity(model operating point) / quantity(tribometer reference)``.
+    exponents: law parameter or state -> {dimension -> exponent}; dimensions ``quantity``
+    (the model value is ``p * s**e``) and ``time`` (the parameter's dimension in seconds
+    with the inputs held fixed: making the law's rates ``f`` times faster maps
+    ``p -> p * f**(-e)``).
+    """
+
+    quantity: tuple
+    text: str
+    exponents: dict[str, dict[str, float]]
+
+
+@dataclass(frozen=True)
+class FitSpec:
+    """Identification settings of a law (law ``[fit]``).
+
+    fixed: parameters held at their defaults; shared: parameters with one value for the
+    whole procedure (fitted jointly across applications); bounds: parameter -> (lo, hi);
+    strategy: "auto" or a strategy name; initial_state: unmeasured state -> "steady"
+    (its steady state at the first input) or "free" (an extra unknown per application).
+    """
+
+    fixed: tuple[str, ...] = ()
+    shared: tuple[str, ...] = ()
+    bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
+    strategy: str = "auto"
+    initial_state: dict[str, str] = field(default_factory=dict)
+
+
+SIMILARITY_DIMENSIONS = ("quantity", "time")
+FIT_STRATEGIES = ("auto", "equation-error", "algebraic", "output-error")
+INITIAL_STATES = ("steady", "free")
+#: reserved ``[measured]`` key: the column the law's coefficient is compared with
+COEFFICIENT_KEY = "coefficient"
+#: the column the coefficient is compared with unless ``[measured]`` says otherwise
+DEFAULT_COEFFICIENT_COLUMN = "mu"
+
+
+@dataclass(frozen=True)
 class MechanicsSpec:
     name: str
     title: str
@@ -108,6 +168,7 @@ class MechanicsSpec:
     algebraic: tuple[Algebraic, ...]
     validity: tuple[Condition, ...]
     document: dict = field(repr=False, default_factory=dict)
+    operating_point: OperatingPoint | None = None
 
 
 @dataclass(frozen=True)
@@ -124,6 +185,31 @@ class LawSpec:
     measured: dict[str, str]
     validity: tuple[Condition, ...]
     document: dict = field(repr=False, default_factory=dict)
+    similarity: Similarity | None = None
+    fit: FitSpec = field(default_factory=FitSpec)
+    bands: tuple[str, ...] = ()
+
+    @property
+    def coefficient_symbol(self) -> str | None:
+        """The coefficient's name when it is a bare state or parameter, else None."""
+        return self.coefficient[1] if self.coefficient[0] == "name" else None
+
+    def outputs(self) -> dict[str, str]:
+        """Compared outputs: output name -> measurement column.
+
+        Every measured state is an output under its own name; the coefficient is an output
+        too (compared with ``[measured] coefficient`` or the ``mu`` column), named after
+        itself when it is a state or parameter, else after its column.
+        """
+        states = [s.name for s in self.states]
+        out = {s: self.measured[s] for s in states if s in self.measured}
+        symbol = self.coefficient_symbol
+        if symbol in out:
+            return out
+        column = self.measured.get(COEFFICIENT_KEY) or (self.measured.get(symbol) if symbol else None)
+        column = column or DEFAULT_COEFFICIENT_COLUMN
+        out = {(symbol or column): column, **out}
+        return out
 
 
 @dataclass(frozen=True)
@@ -290,7 +376,7 @@ def read_mechanics(path: Path) -> MechanicsSpec:
     """Read and check a mechanics file (see module doc)."""
     file = _File(path, read_toml(path))
     file.unknown_keys(file.doc, {"mechanics", "parameters", "definitions", "coordinates", "contact", "friction",
-                                 "algebraic", "validity"}, "")
+                                 "algebraic", "validity", "operating_point"}, "")
     head = file.table("mechanics", required=True)
     file.unknown_keys(head, {"name", "title", "description", "reference"}, "mechanics")
     name = file.ident(file.text(head, "name", "mechanics"), "mechanics.name")
@@ -349,8 +435,33 @@ def read_mechanics(path: Path) -> MechanicsSpec:
         algebraic.append(Algebraic(aname, residual, file.text(entry, "unit", where, False),
                                    file.text(entry, "description", where, False)))
     validity = file.conditions(names - set(algebraic_table) - {coefficient}, coordinates)
+    operating_point = _operating_point(file, contact)
     return MechanicsSpec(name, file.text(head, "title", "mechanics", False, name), path, parameters, definitions,
-                         tuple(coords), contact, coefficient, tuple(algebraic), validity, file.doc)
+                         tuple(coords), contact, coefficient, tuple(algebraic), validity, file.doc, operating_point)
+
+
+def _names_list(file: _File, table: dict, key: str, where: str, allowed, kind: str) -> tuple[str, ...]:
+    """An array of names from ``allowed`` (each at most once)."""
+    value = table.get(key, [])
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise file.fail(f"{where}.{key}", f"expected an array of {kind} names")
+    for item in value:
+        if item not in allowed:
+            raise file.fail(f"{where}.{key}", f"unknown {kind} {item!r} (known: {', '.join(allowed) or 'none'})")
+    if len(set(value)) != len(value):
+        raise file.fail(f"{where}.{key}", "a name is listed twice")
+    return tuple(value)
+
+
+def _operating_point(file: _File, contact: dict) -> OperatingPoint | None:
+    table = file.table("operating_point")
+    if "operating_point" not in file.doc:
+        return None
+    file.unknown_keys(table, {"quantities", "description"}, "operating_point")
+    quantities = _names_list(file, table, "quantities", "operating_point", list(contact), "contact quantity")
+    if not quantities:
+        raise file.fail("operating_point.quantities", "name at least one contact quantity")
+    return OperatingPoint(quantities, file.text(table, "description", "operating_point", False))
 
 
 # --------------------------------------------------------------------------- friction law
@@ -359,7 +470,8 @@ def read_mechanics(path: Path) -> MechanicsSpec:
 def read_law(path: Path) -> LawSpec:
     """Read and check a friction-law file (see module doc)."""
     file = _File(path, read_toml(path))
-    file.unknown_keys(file.doc, {"law", "parameters", "definitions", "states", "measured", "validity"}, "")
+    file.unknown_keys(file.doc, {"law", "parameters", "definitions", "states", "measured", "validity", "similarity",
+                                 "fit", "uncertainty"}, "")
     head = file.table("law", required=True)
     file.unknown_keys(head, {"name", "title", "description", "reference", "inputs", "coefficient"}, "law")
     name = file.ident(file.text(head, "name", "law"), "law.name")
@@ -387,14 +499,103 @@ def read_law(path: Path) -> LawSpec:
     measured = {}
     for symbol, column in file.table("measured").items():
         where = f"measured.{symbol}"
-        if symbol not in names:
-            raise file.fail(where, f"unknown name {symbol!r} (map a state, parameter or input to a column)")
+        if symbol not in names and symbol != COEFFICIENT_KEY:
+            raise file.fail(where, f"unknown name {symbol!r} (map a state, parameter, input or "
+                                   f"'{COEFFICIENT_KEY}' to a column)")
         if not isinstance(column, str) or not column:
             raise file.fail(where, "expected a column name string")
         measured[symbol] = column
     validity = file.conditions(names, set())
-    return LawSpec(name, file.text(head, "title", "law", False, name), path, parameters, tuple(inputs), definitions,
-                   tuple(states), coefficient, coefficient_text, measured, validity, file.doc)
+    law = LawSpec(name, file.text(head, "title", "law", False, name), path, parameters, tuple(inputs), definitions,
+                  tuple(states), coefficient, coefficient_text, measured, validity, file.doc)
+    similarity = _similarity(file, law)
+    fit = _fit(file, law)
+    bands = _bands(file, law)
+    return LawSpec(**{**law.__dict__, "similarity": similarity, "fit": fit, "bands": bands})
+
+
+def _similarity(file: _File, law: LawSpec) -> Similarity | None:
+    if "similarity" not in file.doc:
+        return None
+    table = file.table("similarity")
+    file.unknown_keys(table, {"quantity", "exponents", "description"}, "similarity")
+    input_defs = [n for n, q in law.definitions.items() if expressions.names_in(q.tree) <= set(law.inputs)]
+    allowed = set(law.inputs) | set(input_defs)
+    text = file.text(table, "quantity", "similarity")
+    tree = expressions.parse(text, source=file.source, key="similarity.quantity", names=allowed)
+    if not expressions.names_in(tree):
+        raise file.fail("similarity.quantity", "the matched quantity must use at least one input")
+    exponents_table = file.table("similarity.exponents", required=True)
+    known = list(law.parameters) + [s.name for s in law.states]
+    exponents: dict[str, dict[str, float]] = {}
+    for pname, entry in exponents_table.items():
+        where = f"similarity.exponents.{pname}"
+        if pname not in known:
+            raise file.fail(where, f"unknown name {pname!r} (declare the law's parameters and states: "
+                                   f"{', '.join(known)})")
+        if not isinstance(entry, dict):
+            raise file.fail(where, "expected a table such as { quantity = -1, time = -1 } ({} for unchanged)")
+        file.unknown_keys(entry, set(SIMILARITY_DIMENSIONS), where)
+        exponents[pname] = {dim: file.number(entry.get(dim, 0.0), f"{where}.{dim}") for dim in SIMILARITY_DIMENSIONS}
+    missing = [p for p in law.parameters if p not in exponents]
+    if missing:
+        raise file.fail("similarity.exponents", f"parameter {missing[0]!r} has no exponents (every parameter must "
+                                                "be declared; write {} for one that does not change)")
+    for state in law.states:
+        exponents.setdefault(state.name, {dim: 0.0 for dim in SIMILARITY_DIMENSIONS})
+    return Similarity(tree, text, exponents)
+
+
+def _fit(file: _File, law: LawSpec) -> FitSpec:
+    table = file.table("fit")
+    if not table:
+        return FitSpec()
+    file.unknown_keys(table, {"fixed", "shared", "bounds", "strategy", "initial_state"}, "fit")
+    params = list(law.parameters)
+    fixed = _names_list(file, table, "fixed", "fit", params, "parameter")
+    shared = _names_list(file, table, "shared", "fit", params, "parameter")
+    both = sorted(set(fixed) & set(shared))
+    if both:
+        raise file.fail("fit.shared", f"parameter {both[0]!r} is also in fit.fixed")
+    bounds_table = file.table("fit.bounds")
+    bounds = {}
+    for pname, value in bounds_table.items():
+        where = f"fit.bounds.{pname}"
+        if pname not in law.parameters:
+            raise file.fail(where, f"unknown parameter {pname!r} (parameters: {', '.join(params)})")
+        if not isinstance(value, list) or len(value) != 2:
+            raise file.fail(where, "expected [lo, hi]")
+        lo, hi = (file.number(v, where) for v in value)
+        if not lo < hi:
+            raise file.fail(where, f"lower bound {lo:g} is not below the upper bound {hi:g}")
+        if not lo <= law.parameters[pname].default <= hi:
+            raise file.fail(where, f"the default {law.parameters[pname].default:g} lies outside [{lo:g}, {hi:g}]")
+        bounds[pname] = (lo, hi)
+    strategy = file.text(table, "strategy", "fit", required=False, default="auto")
+    if strategy not in FIT_STRATEGIES:
+        raise file.fail("fit.strategy", f"unknown strategy {strategy!r} (choose from {', '.join(FIT_STRATEGIES)})")
+    initial = {}
+    states = [s.name for s in law.states]
+    for sname, mode in file.table("fit.initial_state").items():
+        where = f"fit.initial_state.{sname}"
+        if sname not in states:
+            raise file.fail(where, f"unknown state {sname!r} (states: {', '.join(states) or 'none'})")
+        if mode not in INITIAL_STATES:
+            raise file.fail(where, f"expected one of {', '.join(INITIAL_STATES)}, got {mode!r}")
+        initial[sname] = mode
+    return FitSpec(fixed, shared, bounds, strategy, initial)
+
+
+def _bands(file: _File, law: LawSpec) -> tuple[str, ...]:
+    outputs = list(law.outputs())
+    table = file.table("uncertainty")
+    file.unknown_keys(table, {"bands"}, "uncertainty")
+    if "bands" not in table:
+        return tuple(outputs)
+    bands = _names_list(file, table, "bands", "uncertainty", outputs, "measured output")
+    if not bands:
+        raise file.fail("uncertainty.bands", "name at least one measured output")
+    return bands
 
 
 # --------------------------------------------------------------------------- composed model

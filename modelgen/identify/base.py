@@ -1,0 +1,319 @@
+"""What every estimator shares: options, the prepared law, an application's signals, the
+result record and the estimator interface.
+
+Estimators follow the scikit-learn / PySINDy convention: settings in ``__init__``,
+``fit(application)`` returns the estimator, learned values carry a trailing underscore
+(``params_``, ``covariance_``, ``status_``, ``reason_``, ``strategy_``, ``bands_``,
+``diagnostics_``, ``trace_``, ``coefficient_stats_``), ``result()`` packs them into a
+picklable :class:`ApplicationFit`. Everything here is plain, picklable data.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .tvr import smooth, smooth_quadratic
+
+STATUSES = ("ok", "non-identifiable", "failed")
+
+
+@dataclass(frozen=True)
+class FitOptions:
+    """Settings of one fit (all picklable numbers and names).
+
+    alpha_mu, alpha_T: TVR weights (s^2, see :mod:`modelgen.identify.tvr`) for the
+        coefficient-of-friction column and for every other measured state.
+    tau_inputs: time scale (s) of the quadratic smoothing of the controlled inputs.
+    trim: fraction of samples left out of the regression at each end (TVR boundary).
+    rcond: singular values of a normalised library or Jacobian below ``rcond`` times the
+        largest count as exactly degenerate (those parameters are not determined at all).
+    max_rel_se: a parameter whose standard error exceeds this fraction of its value is
+        reported as not identifiable.
+    min_r2: a rate (equation error) or output (least squares) whose fit explains less than
+        this fraction of the variance is reported as not determined by the data.
+    refine: output error after equation error for laws with states (``--refine``); the
+        output-error result is kept where it lowers the output-error cost.
+    strategy: "auto" (from the law and the data) or a strategy name; the law file's
+        ``[fit] strategy`` applies when this is "auto".
+    oe_step: integration and comparison step of the output-error fit, s (the data are
+        averaged over each step; 0: every sample).
+    max_iter: Gauss–Newton iterations of the least-squares strategies.
+    trace_points: samples kept in ``ApplicationFit.trace`` (0: no trace).
+    tvr_tol: convergence tolerance of the TVR iterations.
+    """
+
+    alpha_mu: float = 0.003
+    alpha_T: float = 0.003
+    tau_inputs: float = 0.1
+    trim: float = 0.0
+    rcond: float = 1e-9
+    max_rel_se: float = 1.0
+    min_r2: float = 0.1
+    refine: bool = False
+    strategy: str = "auto"
+    oe_step: float = 0.05
+    max_iter: int = 40
+    trace_points: int = 500
+    tvr_tol: float = 1e-3
+
+    @classmethod
+    def coerce(cls, options) -> FitOptions:
+        if options is None:
+            return cls()
+        if isinstance(options, cls):
+            return options
+        from modelgen.errors import UserError
+
+        unknown = set(options) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise UserError(f"unknown fit option {sorted(unknown)[0]!r}")
+        return cls(**options)
+
+
+@dataclass
+class PreparedLaw:
+    """What a fit needs from a ``FrictionLaw``, derived once; picklable.
+
+    ``law``: the symbolic law itself (sympy; casadi graphs are rebuilt from it per
+    process); ``library``: the known-structure library when every rate is polynomial
+    in states and inputs (else None, ``library_error`` says why); ``simulator``: the
+    law simulator (laws with states).
+    """
+
+    name: str
+    params: tuple[str, ...]
+    states: tuple[str, ...]
+    inputs: tuple[str, ...]
+    measured: dict[str, str]
+    coefficient: str
+    library: object | None
+    simulator: object | None
+    law: object = None
+    outputs: dict = field(default_factory=dict)     # output -> measurement column
+    bands: tuple = ()
+    defaults: dict = field(default_factory=dict)
+    units: dict = field(default_factory=dict)
+    fixed: tuple = ()
+    shared: tuple = ()
+    bounds: dict = field(default_factory=dict)
+    strategy: str = "auto"
+    initial_state: dict = field(default_factory=dict)
+    library_error: str = ""
+    source: str = ""
+
+    @property
+    def measured_states(self) -> tuple[str, ...]:
+        return tuple(s for s in self.states if s in self.outputs)
+
+    @property
+    def free(self) -> tuple[str, ...]:
+        """Parameters fitted per application (neither fixed nor shared)."""
+        return tuple(p for p in self.params if p not in self.fixed and p not in self.shared)
+
+    def column(self, symbol: str) -> str:
+        """The measurement column of a state, input or output."""
+        return self.outputs.get(symbol) or self.measured.get(symbol, symbol)
+
+
+def prepare(law) -> PreparedLaw:
+    """Derive the library and simulator of a ``FrictionLaw`` once (idempotent)."""
+    from modelgen.errors import UserError
+
+    from . import bands as _bands
+    from . import library as _library
+
+    if isinstance(law, PreparedLaw):
+        return law
+    states = tuple(s.name for s in law.states)
+    library, why = None, ""
+    if states:
+        try:
+            library = _library.known_structure(law)
+        except UserError as exc:
+            why = str(exc)
+    outputs = {name: column for name, (column, _) in getattr(law, "outputs", {}).items()}
+    fit = getattr(law, "fit", None)
+    return PreparedLaw(
+        name=law.name,
+        params=tuple(p.name for p in law.params),
+        states=states,
+        inputs=tuple(s.name for s in law.inputs),
+        measured=dict(law.measured),
+        coefficient=str(law.coefficient),
+        library=library,
+        simulator=_bands.simulator(law) if states else None,
+        law=law,
+        outputs=outputs,
+        bands=tuple(getattr(law, "bands", ()) or outputs),
+        defaults=dict(getattr(law, "defaults", {})),
+        units=dict(getattr(law, "units", {})),
+        fixed=tuple(fit.fixed) if fit else (),
+        shared=tuple(fit.shared) if fit else (),
+        bounds=dict(fit.bounds) if fit else {},
+        strategy=fit.strategy if fit else "auto",
+        initial_state=dict(fit.initial_state) if fit else {},
+        library_error=why,
+        source=getattr(law, "source", ""),
+    )
+
+
+class Signals:
+    """One application's measured signals with cached smoothing (shared by every law fitted
+    to it, so the coefficient column is smoothed once).
+
+    ``time`` (n,) s; ``dt`` s; ``raw(column)`` (n,) float64.
+    """
+
+    def __init__(self, app):
+        self.app = app
+        self.id = int(app.id)
+        self.time = np.asarray(app.time, dtype=np.float64)
+        self.n = self.time.size
+        self.dt = _dt(app)
+        self._cache: dict = {}
+
+    def raw(self, column: str) -> np.ndarray:
+        from modelgen.errors import UserError
+
+        if not hasattr(self.app, column):
+            raise UserError(f"column {column!r} named in the law's [measured] is not a measured signal")
+        return np.asarray(getattr(self.app, column), dtype=np.float64)
+
+    def tvr(self, column: str, alpha: float, tol: float):
+        """``(smoothed (n,), derivative (n,), TVRInfo)`` of a column (cached)."""
+        key = ("tvr", column, alpha, tol)
+        if key not in self._cache:
+            self._cache[key] = smooth(self.raw(column), self.dt, alpha, return_info=True, tol=tol)
+        return self._cache[key]
+
+    def quadratic(self, column: str, tau: float) -> np.ndarray:
+        key = ("quadratic", column, tau)
+        if key not in self._cache:
+            self._cache[key] = smooth_quadratic(self.raw(column), self.dt, tau)
+        return self._cache[key]
+
+
+def _dt(app) -> float:
+    rate = getattr(app, "rate_hz", None)
+    if rate and np.isfinite(rate) and rate > 0:
+        return 1.0 / float(rate)
+    return float(np.median(np.diff(np.asarray(app.time, dtype=np.float64))))
+
+
+def downsample(n: int, points: int) -> np.ndarray:
+    return np.unique(np.linspace(0, n - 1, min(points, n)).round().astype(int))
+
+
+@dataclass
+class ApplicationFit:
+    """Result of fitting one application (picklable).
+
+    application: id; law: law name; status: "ok" | "non-identifiable" | "failed";
+    reason: why not ok ("" if ok); strategy: "equation-error" | "algebraic" |
+    "output-error" (or "" when nothing was fitted); params: law parameter -> value
+    (tribometer units, NaN when not determined); covariance: {"names": free parameters,
+    "matrix": (k, k)} in the parameters' units, or None; diagnostics: numbers about the fit;
+    bands: output -> (min, max) of the bias measured(smoothed) − fitted law, in the law's
+    band order; coulomb: mean/min/max of the smoothed coefficient-of-friction column;
+    trace: {"time" (T,), "measured": {output: (T,)}, "simulated": {output: (T,)}}
+    downsampled, or None.
+    """
+
+    application: int
+    law: str
+    status: str
+    reason: str
+    params: dict
+    diagnostics: dict = field(default_factory=dict)
+    bands: dict = field(default_factory=dict)
+    coulomb: dict = field(default_factory=dict)
+    trace: dict | None = None
+    strategy: str = ""
+    covariance: dict | None = None
+    _refitter: object = field(default=None, repr=False)
+
+    def corners(self) -> np.ndarray:
+        """The paper's envelope shifts (2**d, d): every combination of band ends."""
+        ends = [self.bands[k] for k in self.bands]
+        grids = np.meshgrid(*ends, indexing="ij")
+        return np.stack([g.ravel() for g in grids], axis=-1).astype(np.float64)
+
+    def refit(self, shifts) -> np.ndarray:
+        """Parameters refitted to the data shifted by constants.
+
+        shifts: (K, d) rows added to the measured (smoothed) band outputs, in band order.
+        Returns (K, n_params) in the order of ``params``. Available when the fit's refit
+        data travel with it (equation error, constant coefficients); otherwise refit
+        through the estimator (:meth:`Estimator.refit`).
+        """
+        shifts = np.atleast_2d(np.asarray(shifts, dtype=np.float64))
+        if self._refitter is None:
+            return np.full((shifts.shape[0], len(self.params)), np.nan)
+        return self._refitter(shifts)
+
+
+def failed(app_id, prepared: PreparedLaw, reason: str, diagnostics=None, strategy: str = "") -> ApplicationFit:
+    return ApplicationFit(int(app_id), prepared.name, "failed", reason,
+                          {p: float("nan") for p in prepared.params}, diagnostics or {}, strategy=strategy)
+
+
+class Estimator:
+    """Base of the identification strategies (see module doc)."""
+
+    strategy = ""
+
+    def __init__(self, law, options=None):
+        self.law = prepare(law)
+        self.options = FitOptions.coerce(options)
+
+    def fit(self, application, signals: Signals | None = None) -> Estimator:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def refit(self, shifts) -> np.ndarray:
+        """(K, n_params) parameters refitted to data shifted by ``shifts`` (K, d)."""
+        return self.result().refit(shifts)
+
+    def _start(self, application, signals) -> Signals | None:
+        """Reset learned values; None (and a failed result) when the application cannot be fitted."""
+        self.signals_ = signals if signals is not None else Signals(application)
+        self.params_ = {p: float("nan") for p in self.law.params}
+        self.covariance_ = None
+        self.status_, self.reason_, self.strategy_ = "failed", "", self.strategy
+        self.bands_, self.diagnostics_, self.trace_, self.coefficient_stats_ = {}, {}, None, {}
+        self._refitter = None
+        if getattr(application, "status", "ok") != "ok":
+            self.reason_ = getattr(application, "reason", "") or "failed in reading"
+            self.strategy_ = ""
+            return None
+        if self.signals_.n < 20:
+            self.reason_ = f"only {self.signals_.n} samples (need >= 20)"
+            return None
+        return self.signals_
+
+    def _coefficient_statistics(self, signals: Signals):
+        """Smoothed coefficient-of-friction column (n,), its derivative, and mean/min/max."""
+        column = self.coefficient_column()
+        mu_s, dmu, info = signals.tvr(column, self.options.alpha_mu, self.options.tvr_tol)
+        self.coefficient_stats_ = {"mu_mean": float(mu_s.mean()), "mu_min": float(mu_s.min()),
+                                   "mu_max": float(mu_s.max())}
+        self.diagnostics_.update({"n_samples": signals.n, "rate_hz": 1.0 / signals.dt,
+                                  "tvr_iterations_mu": info.iterations})
+        return mu_s, dmu
+
+    def coefficient_column(self) -> str:
+        """The measurement column the law's coefficient is compared with."""
+        from modelgen.symbolic.spec import COEFFICIENT_KEY, DEFAULT_COEFFICIENT_COLUMN
+
+        law = self.law
+        if COEFFICIENT_KEY in law.measured:
+            return law.measured[COEFFICIENT_KEY]
+        if law.coefficient in law.measured:
+            return law.measured[law.coefficient]
+        return DEFAULT_COEFFICIENT_COLUMN
+
+    def result(self) -> ApplicationFit:
+        return ApplicationFit(self.signals_.id, self.law.name, self.status_, self.reason_, dict(self.params_),
+                              dict(self.diagnostics_), dict(self.bands_), dict(self.coefficient_stats_),
+                              self.trace_, self.strategy_, self.covariance_, self._refitter)

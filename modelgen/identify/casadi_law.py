@@ -1,0 +1,224 @@
+"""A friction law as a casadi expression graph: simulation, outputs and exact derivatives.
+
+The symbolic law (:class:`~modelgen.symbolic.derive.FrictionLaw`, sympy) is converted
+node by node into casadi ``SX`` expressions (:func:`to_casadi`), so the same graph serves
+the output-error fit, the algebraic least-squares fit and the steady states; nothing
+depends on the model-file parser's tree format.
+
+Simulation. One RK4 step from sample ``k`` to ``k+1`` uses the inputs at ``k``, their mean
+(the half step) and ``k+1`` — the convention of the generated simulator
+(:mod:`modelgen.codegen.simulate`). ``mapaccum`` unrolls the step over the ``N`` intervals
+of an application; the residual function and its Jacobian with respect to the parameters
+and the free initial states are one casadi ``Function`` per length ``N`` (cached), so a fit
+costs a few evaluations of compiled graphs with exact derivatives.
+
+Initial states. Measured states start at their (smoothed) measured value. An unmeasured
+state starts at its steady state for the first input (closed form from sympy when the
+rate equations can be solved for it, else casadi's Newton ``rootfinder`` on the same
+graph, differentiable through the implicit function theorem) or is a free unknown.
+
+Objects of this module hold casadi functions and are rebuilt per process
+(:func:`compiled`); what travels between processes is the sympy law.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import sympy as sp
+
+__all__ = ["to_casadi", "CasadiLaw", "compiled"]
+
+_UNARY = {
+    sp.exp: ca.exp, sp.log: ca.log, sp.tanh: ca.tanh, sp.sin: ca.sin, sp.cos: ca.cos,
+    sp.Abs: ca.fabs, sp.sign: ca.sign, sp.sqrt: ca.sqrt,
+}
+
+
+def to_casadi(expr, symbols: dict):
+    """casadi expression of a sympy ``expr``; ``symbols`` maps sympy Symbol -> casadi symbol."""
+    if expr in symbols:
+        return symbols[expr]
+    if expr.is_Number:
+        return float(expr)
+    if expr.is_NumberSymbol:
+        return float(expr)
+    args = [to_casadi(a, symbols) for a in expr.args]
+    if expr.is_Add:
+        out = args[0]
+        for a in args[1:]:
+            out = out + a
+        return out
+    if expr.is_Mul:
+        out = args[0]
+        for a in args[1:]:
+            out = out * a
+        return out
+    if expr.is_Pow:
+        base, exponent = args
+        if expr.exp == sp.Rational(1, 2):
+            return ca.sqrt(base)
+        if expr.exp.is_Integer and int(expr.exp) == -1:
+            return 1.0 / base
+        return base ** exponent
+    func = expr.func
+    if func in _UNARY:
+        return _UNARY[func](args[0])
+    if func is sp.Max:
+        out = args[0]
+        for a in args[1:]:
+            out = ca.fmax(out, a)
+        return out
+    if func is sp.Min:
+        out = args[0]
+        for a in args[1:]:
+            out = ca.fmin(out, a)
+        return out
+    raise NotImplementedError(f"no casadi counterpart for {func.__name__} in {expr}")
+
+
+class CasadiLaw:
+    """casadi functions of one friction law.
+
+    ``law``: the ``FrictionLaw``; ``measured_states``: names of the states whose measured
+    values give the initial state; ``free_states``: unmeasured states whose initial value is
+    an unknown (the other unmeasured states start at their steady state).
+    Orders: parameters, states, inputs and outputs as in the law.
+    """
+
+    def __init__(self, law, measured_states=(), free_states=()):
+        self.name = law.name
+        self.params = tuple(p.name for p in law.params)
+        self.states = tuple(s.name for s in law.states)
+        self.inputs = tuple(s.name for s in law.inputs)
+        self.outputs = tuple(law.outputs)
+        self.measured_states = tuple(s for s in self.states if s in measured_states)
+        self.free_states = tuple(s for s in self.states if s in free_states and s not in self.measured_states)
+        self.steady_states = tuple(s for s in self.states
+                                   if s not in self.measured_states and s not in self.free_states)
+        self.n_p, self.n_x, self.n_u = len(self.params), len(self.states), len(self.inputs)
+        p = ca.SX.sym("p", self.n_p)
+        x = ca.SX.sym("x", self.n_x)
+        u = ca.SX.sym("u", self.n_u)
+        table = {}
+        for symbols, vector, count in ((law.params, p, self.n_p), (law.states, x, self.n_x),
+                                       (law.inputs, u, self.n_u)):
+            if count:
+                table.update(zip(symbols, ca.vertsplit(vector)))
+        rates = [to_casadi(sp.sympify(r), table) for r in list(law.rates)]
+        outs = [to_casadi(sp.sympify(law.outputs[name][1]), table) for name in self.outputs]
+        self.rate = ca.Function("rate", [x, u, p], [ca.vertcat(*rates) if rates else ca.SX(0, 1)])
+        self.output = ca.Function("output", [x, u, p], [ca.vertcat(*outs)])
+        self._initial = self._initial_state_function(law, table, p, x, u)
+        self._cache: dict = {}
+
+    # ------------------------------------------------------------------ initial state
+    def _initial_state_function(self, law, table, p, x, u):
+        """``x0(p, z, xm, u0)``: the full initial state from parameters, free initial states
+        ``z``, measured initial states ``xm`` and the first input."""
+        z = ca.SX.sym("z", len(self.free_states))
+        xm = ca.SX.sym("xm", len(self.measured_states))
+        values = dict(zip(self.free_states, ca.vertsplit(z) if z.numel() else []))
+        values.update(zip(self.measured_states, ca.vertsplit(xm) if xm.numel() else []))
+        if self.steady_states:
+            values.update(self._steady(law, table, p, u, values))
+        full = ca.vertcat(*[values[s] for s in self.states]) if self.states else ca.SX(0, 1)
+        return ca.Function("x0", [p, z, xm, u], [full])
+
+    def _steady(self, law, table, p, u, known: dict) -> dict:
+        """Steady values of the unmeasured, non-free states (closed form or rootfinder)."""
+        unknown = [s for s in law.states if s.name in self.steady_states]
+        rows = [r for s, r in zip(law.states, list(law.rates)) if s.name in self.steady_states]
+        try:
+            solutions = sp.solve(rows, unknown, dict=True)
+        except NotImplementedError:
+            solutions = []
+        sub = dict(table)
+        sub.update({s: known[s.name] for s in law.states if s.name in known})
+        if len(solutions) == 1 and set(solutions[0]) == set(unknown):
+            return {s.name: to_casadi(solutions[0][s], sub) for s in unknown}
+        w = ca.SX.sym("w", len(unknown))
+        sub.update(dict(zip(unknown, ca.vertsplit(w))))
+        residual = ca.vertcat(*[to_casadi(r, sub) for r in rows])
+        others = ca.vertcat(p, u, *[known[n] for n in sorted(known)])
+        g = ca.Function("g", [w, others], [residual])
+        solver = ca.rootfinder("steady", "newton", g, {"error_on_fail": False})
+        guess = ca.DM.ones(len(unknown))
+        solved = solver(guess, others)
+        return dict(zip([s.name for s in unknown], ca.vertsplit(solved)))
+
+    def initial_state(self, p, z, xm, u0) -> np.ndarray:
+        """The initial state (n_x,) as numbers."""
+        return np.asarray(self._initial(p, z, xm, u0), dtype=np.float64).ravel()
+
+    # ------------------------------------------------------------------ trajectories
+    def _step(self):
+        x = ca.SX.sym("x", self.n_x)
+        u01 = ca.SX.sym("u01", 2 * self.n_u)
+        p = ca.SX.sym("p", self.n_p)
+        dt = ca.SX.sym("dt")
+        u0, u1 = u01[:self.n_u], u01[self.n_u:]
+        um = 0.5 * (u0 + u1)
+        k1 = self.rate(x, u0, p)
+        k2 = self.rate(x + 0.5 * dt * k1, um, p)
+        k3 = self.rate(x + 0.5 * dt * k2, um, p)
+        k4 = self.rate(x + dt * k3, u1, p)
+        return ca.Function("step", [x, u01, p, dt], [x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)])
+
+    def residual_function(self, n: int) -> ca.Function:
+        """``(p, z, xm, U, Y, W, dt) -> (r, J)`` for ``n`` samples.
+
+        U (n_u, n) inputs, Y (n_out, n) targets, W (n_out, 1) weights; ``r = vec(W*(h - Y))``
+        (n_out*n,) column-major by sample; ``J`` (n_out*n, n_p + n_z) = dr/d(p, z).
+        """
+        key = ("residual", n)
+        if key not in self._cache:
+            p = ca.MX.sym("p", self.n_p)
+            z = ca.MX.sym("z", len(self.free_states))
+            xm = ca.MX.sym("xm", len(self.measured_states))
+            U = ca.MX.sym("U", self.n_u, n)
+            Y = ca.MX.sym("Y", len(self.outputs), n)
+            W = ca.MX.sym("W", len(self.outputs), 1)
+            dt = ca.MX.sym("dt")
+            x0 = self._initial(p, z, xm, U[:, 0])
+            if self.n_x:
+                acc = self._step().mapaccum("trajectory", n - 1)
+                X = ca.horzcat(x0, acc(x0, ca.vertcat(U[:, :-1], U[:, 1:]), p, dt))
+            else:
+                X = ca.MX(0, n)
+            H = self.output.map(n)(X, U, p)
+            r = ca.vec((H - Y) * ca.repmat(W, 1, n))
+            theta = ca.vertcat(p, z)
+            self._cache[key] = ca.Function("residual", [p, z, xm, U, Y, W, dt], [r, ca.jacobian(r, theta)])
+        return self._cache[key]
+
+    def simulate_function(self, n: int) -> ca.Function:
+        """``(p, z, xm, U, dt) -> (X (n_x, n), H (n_out, n))``."""
+        key = ("simulate", n)
+        if key not in self._cache:
+            p = ca.MX.sym("p", self.n_p)
+            z = ca.MX.sym("z", len(self.free_states))
+            xm = ca.MX.sym("xm", len(self.measured_states))
+            U = ca.MX.sym("U", self.n_u, n)
+            dt = ca.MX.sym("dt")
+            x0 = self._initial(p, z, xm, U[:, 0])
+            if self.n_x:
+                acc = self._step().mapaccum("trajectory", n - 1)
+                X = ca.horzcat(x0, acc(x0, ca.vertcat(U[:, :-1], U[:, 1:]), p, dt))
+            else:
+                X = ca.MX(0, n)
+            H = self.output.map(n)(X, U, p)
+            self._cache[key] = ca.Function("simulate", [p, z, xm, U, dt], [X, H])
+        return self._cache[key]
+
+
+_COMPILED: dict = {}
+
+
+def compiled(law, measured_states=(), free_states=()) -> CasadiLaw:
+    """The :class:`CasadiLaw` of ``law`` for this process (built once per law and setting)."""
+    key = (law.name, str(law.rates), str(law.coefficient), tuple(law.outputs), tuple(measured_states),
+           tuple(free_states))
+    if key not in _COMPILED:
+        _COMPILED[key] = CasadiLaw(law, measured_states, free_states)
+    return _COMPILED[key]

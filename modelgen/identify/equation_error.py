@@ -1,0 +1,278 @@
+"""Equation error: TVR derivatives + known-structure regression (paper sections 2.3, 3).
+
+Every state of the law is measured: TVR (:mod:`modelgen.identify.tvr`) smooths each
+state's column and returns its derivative (the coefficient column with ``alpha_mu``, the
+others with ``alpha_T``); the inputs are smoothed quadratically (set-point profiles). The
+known-structure library (:func:`modelgen.identify.library.known_structure`) turns each rate
+into a linear regression whose coefficients map back to the law parameters. The fitted
+law is simulated from the measured initial state; ``bias = smoothed measurement −
+simulation`` gives the bands. This is the fast path and the initial guess of the output
+error fit.
+
+Identifiability: each rate's library is column-normalised and its condition number
+reported. A parameter is NaN and the status ``non-identifiable``, with the reason, when
+its formula uses a coefficient in an exactly degenerate direction (e.g. a constant input
+makes two library columns collinear), when its rate's regression explains almost none of
+the measured rate (a flat application), when its standard error exceeds its value, or
+when the fitted rate does not relax (a positive own-rate coefficient: the law diverges).
+Values are never invented.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import bands as _bands
+from . import library as _library
+from .base import Estimator, downsample
+from .gauss_newton import correlation_time
+
+__all__ = ["EquationError"]
+
+
+@dataclass
+class ShiftedRefit:
+    """Exact refits of an equation-error fit to data shifted by constants (picklable).
+
+    Per rate: ``grams`` ΨᵀΨ, ``moments`` Ψᵀy over the shift-expansion basis, ``expansions``
+    and ``n_basis`` (:func:`modelgen.identify.library.shift_expansion`); ``blocked``:
+    parameter indices that stay NaN; ``state_of_band``: state index of each band output.
+    """
+
+    library: object
+    grams: list
+    moments: list
+    expansions: list
+    n_basis: list
+    blocked: tuple
+    rcond: float
+    state_of_band: tuple
+
+    def __call__(self, shifts: np.ndarray) -> np.ndarray:
+        lib = self.library
+        n_states = len(lib.states)
+        d = np.zeros((shifts.shape[0], n_states))
+        for b, j in enumerate(self.state_of_band[:shifts.shape[1]]):
+            d[:, j] = shifts[:, b]
+        coefs = []
+        for G, h, terms, nb in zip(self.grams, self.moments, self.expansions, self.n_basis):
+            C = _library.shift_matrix(terms, nb, d)               # (K, nb, k)
+            A = np.einsum("kbi,bc,kcj->kij", C, G, C)
+            rhs = np.einsum("kbi,b->ki", C, h)
+            scale = np.sqrt(np.einsum("kii->ki", A))
+            scale = np.where(scale > 0, scale, 1.0)
+            An = A / scale[:, :, None] / scale[:, None, :]
+            inv = np.linalg.pinv(An, rcond=max(self.rcond**2, 1e-15), hermitian=True)
+            coefs.append(np.einsum("kij,kj->ki", inv, rhs / scale) / scale)
+        out = lib.to_parameters(coefs)
+        if self.blocked:
+            out[:, list(self.blocked)] = np.nan
+        return out
+
+
+def _regress(lib, j: int, values: dict, target: np.ndarray, rows: slice, rcond: float):
+    """Least squares of one rate: coefficients (k,), covariance (k, k) (residual variance
+    inflated by the residuals' correlation time), indices of terms in exactly-degenerate
+    directions, diagnostics."""
+    Theta = lib.evaluate(values, j)[rows]
+    y = target[rows]
+    norms = np.linalg.norm(Theta, axis=0)
+    norms = np.where(norms > 0, norms, 1.0)
+    X = Theta / norms
+    U, s, Vt = np.linalg.svd(X, full_matrices=False)
+    good = s > rcond * s[0]
+    inv = np.where(good, 1.0 / np.where(good, s, 1.0), 0.0)
+    xi = (Vt.T @ (inv * (U.T @ y))) / norms
+    flagged = set()
+    for i in np.nonzero(~good)[0]:
+        flagged |= set(np.nonzero(np.abs(Vt[i]) > 0.1)[0].tolist())
+    resid = y - Theta @ xi
+    dof = max(y.size - Theta.shape[1], 1)
+    tau = correlation_time(resid)
+    sigma2 = float(resid @ resid) / dof * tau
+    V = Vt[good]
+    cov = sigma2 * (V.T / s[good] ** 2) @ V
+    cov = cov / norms[:, None] / norms[None, :]
+    ss = float(np.sum((y - y.mean()) ** 2))
+    diag = {
+        "condition": float(s[0] / s[-1]) if s[-1] > 0 else float("inf"),
+        "r2": float(1.0 - resid @ resid / ss) if ss > 0 else float("nan"),
+        "rmse": float(np.sqrt(np.mean(resid**2))),
+        "correlation_time": tau,
+    }
+    return xi, cov, flagged, diag
+
+
+def _parameter_covariance(lib, coefs: list, covs: list) -> tuple[np.ndarray, np.ndarray]:
+    """Covariance (n_params, n_params) of the parameters by the delta method (numerical
+    Jacobian of the coefficient -> parameter map) and their standard errors."""
+    flat = np.concatenate(coefs)
+    sizes = [c.size for c in coefs]
+    cov = np.zeros((flat.size, flat.size))
+    o = 0
+    for c, k in zip(covs, sizes):
+        cov[o:o + k, o:o + k] = c
+        o += k
+    h = 1e-6 * np.maximum(np.abs(flat), 1e-300)
+    pert = np.concatenate([flat + np.diag(h), flat - np.diag(h)])  # (2K, K)
+    split = np.cumsum(sizes)[:-1]
+    vals = lib.to_parameters(np.split(pert, split, axis=1))
+    J = (vals[: flat.size] - vals[flat.size:]).T / (2 * h)  # (n_params, K)
+    with np.errstate(invalid="ignore", over="ignore"):
+        C = np.nan_to_num(cov, nan=np.inf, posinf=1e300)
+        full = J @ C @ J.T
+        var = np.einsum("pk,kl,pl->p", J, C, J)
+    return full, np.sqrt(np.abs(var))
+
+
+class EquationError(Estimator):
+    """TVR + known-structure regression (every state measured). See the module doc."""
+
+    strategy = "equation-error"
+
+    def fit(self, application, signals=None) -> EquationError:
+        signals = self._start(application, signals)
+        if signals is None:
+            return self
+        law, opts = self.law, self.options
+        lib = law.library
+        mu_s, dmu = self._coefficient_statistics(signals)
+        values, derivs = self._smoothed(signals, mu_s, dmu)
+        if values is None:
+            self.reason_ = "non-finite samples"
+            return self
+        n = signals.n
+        cut = int(round(opts.trim * n))
+        rows = slice(cut, n - cut)
+        coefs, covs, flagged, unexplained, conditions = [], [], [], [], []
+        for j, state in enumerate(lib.states):
+            xi, cov, bad, d = _regress(lib, j, values, derivs[state], rows, opts.rcond)
+            coefs.append(xi)
+            covs.append(cov)
+            flagged.append(bad)
+            conditions.append(d["condition"])
+            if not d["r2"] >= opts.min_r2:
+                unexplained.append(j)
+            self.diagnostics_.update({f"{k}_{state}": v for k, v in d.items()})
+        self.diagnostics_["condition_number"] = float(max(conditions))
+        raw = lib.to_parameters(coefs)
+        full_cov, errors = _parameter_covariance(lib, coefs, covs)
+        blocked, reasons = self._identifiability(raw, errors, flagged, unexplained)
+        raw[blocked] = np.nan
+        inputs = np.array([values[name] for name in law.inputs])
+        blocked, reasons = self._relaxation(raw, inputs, blocked, reasons)
+        self.params_ = dict(zip(lib.parameters, raw.tolist()))
+        self.status_ = "non-identifiable" if blocked else "ok"
+        self.reason_ = "; ".join(reasons)
+        ok = [i for i in range(len(lib.parameters)) if i not in blocked]
+        self.covariance_ = {"names": [lib.parameters[i] for i in ok], "matrix": full_cov[np.ix_(ok, ok)]}
+        self._simulate_and_band(values, inputs, signals)
+        self._refitter = self._refit_data(values, derivs, rows, tuple(blocked))
+        self.values_, self.inputs_ = values, inputs
+        return self
+
+    # ------------------------------------------------------------------ steps
+    def _smoothed(self, signals, mu_s, dmu):
+        law, opts = self.law, self.options
+        values, derivs = {}, {}
+        coefficient_column = self.coefficient_column()
+        for state in law.states:
+            column = law.column(state)
+            if column == coefficient_column:
+                values[state], derivs[state] = mu_s, dmu
+                continue
+            s, d, info = signals.tvr(column, opts.alpha_T, opts.tvr_tol)
+            values[state], derivs[state] = s, d
+            self.diagnostics_[f"tvr_iterations_{state}"] = info.iterations
+        for name in law.inputs:
+            values[name] = signals.quadratic(law.column(name), opts.tau_inputs)
+        if not all(np.all(np.isfinite(v)) for v in values.values()):
+            return None, None
+        return values, derivs
+
+    def _identifiability(self, raw, errors, flagged, unexplained):
+        lib, opts = self.law.library, self.options
+        deps = lib.depends_on()
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rel = errors / np.abs(raw)
+        for p, e in zip(lib.parameters, rel):
+            self.diagnostics_[f"rel_se_{p}"] = float(e)
+        names = lib.parameters
+        degenerate = [i for i, p in enumerate(names) if any(k in flagged[j] for j, k in deps[p])]
+        flat = [i for i, p in enumerate(names)
+                if i not in degenerate and any(j in unexplained for j, _ in deps[p])]
+        vague = [i for i in range(len(names)) if i not in degenerate and i not in flat and not rel[i] <= opts.max_rel_se]
+        parts = []
+        if degenerate:
+            groups = [f"{lib.states[j]}' terms {', '.join(lib.term_names(j)[k] for k in sorted(t))}"
+                      for j, t in enumerate(flagged) if t]
+            parts.append(f"{', '.join(names[i] for i in degenerate)} not separable: collinear "
+                         f"library columns ({'; '.join(groups)})")
+        if flat:
+            rates = ", ".join(f"{lib.states[j]}'" for j in unexplained)
+            parts.append(f"{', '.join(names[i] for i in flat)} not determined by the data "
+                         f"(the law explains less than {opts.min_r2:.0%} of the variance of {rates})")
+        if vague:
+            parts.append(f"{', '.join(names[i] for i in vague)} not determined by the data "
+                         f"(standard error > {opts.max_rel_se:g} x value)")
+        if parts:
+            parts[-1] += "; the inputs or states do not vary enough within the application"
+        return sorted(degenerate + flat + vague), parts
+
+    def _relaxation(self, raw, inputs, blocked, reasons):
+        lib, sim = self.law.library, self.law.simulator
+        rates = sim.relaxation_rates([dict(zip(lib.parameters, raw))[p] for p in sim.params], inputs)
+        if rates is None:
+            return blocked, reasons
+        deps = lib.depends_on()
+        growing = [j for j, a in enumerate(rates) if a > 0]
+        self.diagnostics_.update({f"relaxation_rate_{s}": float(a) for s, a in zip(lib.states, rates)})
+        if not growing:
+            return blocked, reasons
+        drop = [i for i, p in enumerate(lib.parameters)
+                if i not in blocked and any(j in growing for j, _ in deps[p])]
+        note = (f"{', '.join(lib.parameters[i] for i in drop) or 'the fit'} rejected: the fitted "
+                + ", ".join(f"{lib.states[j]}' does not relax ({rates[j]:+.3g} 1/s at the mean inputs)"
+                            for j in growing))
+        raw[drop] = np.nan
+        return sorted(blocked + drop), reasons + [note]
+
+    def _simulate_and_band(self, values, inputs, signals):
+        law, sim = self.law, self.law.simulator
+        if self.status_ != "ok":
+            return
+        p = np.array([self.params_[k] for k in sim.params])
+        x0 = np.array([values[s][0] for s in law.states])
+        simulated = sim.simulate(p, x0, inputs, signals.dt, backend="auto")
+        if not np.all(np.isfinite(simulated)):
+            self.status_, self.reason_ = "failed", "the fitted law diverges when simulated over the application"
+            return
+        self.set_bands({s: values[s] for s in law.states}, dict(zip(law.states, simulated)), signals)
+
+    def set_bands(self, measured: dict, simulated: dict, signals) -> None:
+        """Bands, simulation RMSE and the trace from measured(smoothed) and simulated outputs."""
+        law = self.law
+        idx = downsample(signals.n, self.options.trace_points) if self.options.trace_points else None
+        for name in law.bands:
+            self.bands_[name] = _bands.bias_band(measured[name], simulated[name])
+        for name in measured:
+            self.diagnostics_[f"rmse_sim_{name}"] = float(np.sqrt(np.mean((measured[name] - simulated[name]) ** 2)))
+        if idx is not None:
+            self.trace_ = {"time": signals.time[idx], "measured": {k: v[idx] for k, v in measured.items()},
+                           "simulated": {k: np.asarray(simulated[k])[idx] for k in measured}}
+
+    def _refit_data(self, values, derivs, rows, blocked) -> ShiftedRefit:
+        lib = self.law.library
+        grams, moments, expansions, nbs = [], [], [], []
+        for j, state in enumerate(lib.states):
+            basis, terms = _library.shift_expansion(lib.rates[j].exponents, len(lib.states))
+            Psi = _library.monomials({k: v[rows] for k, v in values.items()}, lib.variables, basis)
+            y = derivs[state][rows]
+            grams.append(Psi.T @ Psi)
+            moments.append(Psi.T @ y)
+            expansions.append(terms)
+            nbs.append(len(basis))
+        state_of_band = tuple(lib.states.index(b) if b in lib.states else -1 for b in self.law.bands)
+        return ShiftedRefit(lib, grams, moments, expansions, nbs, blocked, self.options.rcond, state_of_band)

@@ -1,0 +1,124 @@
+"""Bounded Gauss–Newton (Levenberg–Marquardt) on residuals with exact Jacobians, and the
+covariance and identifiability of its solution.
+
+``fun(theta) -> (r (m,), J (m, k))`` comes from a casadi graph (exact derivatives). Steps
+solve ``(JᵀJ + λ diag(JᵀJ)) δ = −Jᵀr`` (Marquardt's scaling, so the damping does not
+depend on the parameters' units); a step that lowers the cost is taken and λ shrinks,
+otherwise λ grows. Bounds are enforced by projecting each trial point into the box.
+
+The covariance of ``theta`` is ``σ² (JᵀJ)⁺`` with ``σ²`` the residual variance times the
+residuals' integrated correlation time (samples of smoothed or densely sampled signals are
+not independent). Identifiability is read off the column-normalised Jacobian: a singular
+value below ``rcond`` times the largest marks an exactly degenerate direction and the
+parameters that load on it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Solution", "solve", "covariance", "correlation_time"]
+
+
+@dataclass
+class Solution:
+    """theta (k,); r (m,) and J (m, k) at theta; cost = ½ r·r; iterations; converged; message."""
+
+    theta: np.ndarray
+    r: np.ndarray
+    J: np.ndarray
+    cost: float
+    iterations: int
+    converged: bool
+    message: str
+
+
+def _finite(r, J) -> bool:
+    return bool(np.all(np.isfinite(r)) and np.all(np.isfinite(J)))
+
+
+def solve(fun, theta0, lower=None, upper=None, max_iter: int = 50, tol: float = 1e-10,
+          lam0: float = 1e-3) -> Solution:
+    """Minimise ½‖r(θ)‖² from ``theta0`` (k,) inside [lower, upper] (each (k,) or None)."""
+    theta = np.asarray(theta0, dtype=np.float64).copy()
+    k = theta.size
+    lo = np.full(k, -np.inf) if lower is None else np.asarray(lower, dtype=np.float64)
+    hi = np.full(k, np.inf) if upper is None else np.asarray(upper, dtype=np.float64)
+    theta = np.clip(theta, lo, hi)
+    r, J = fun(theta)
+    if not _finite(r, J):
+        return Solution(theta, r, J, float("inf"), 0, False, "the residual is not finite at the start")
+    cost = 0.5 * float(r @ r)
+    lam = lam0
+    for it in range(1, max_iter + 1):
+        g = J.T @ r
+        H = J.T @ J
+        d = np.maximum(np.diag(H), 1e-12 * max(np.max(np.diag(H)), 1e-300))
+        improved = False
+        for _ in range(12):
+            try:
+                step = np.linalg.solve(H + lam * np.diag(d), -g)
+            except np.linalg.LinAlgError:
+                lam *= 10.0
+                continue
+            trial = np.clip(theta + step, lo, hi)
+            r_t, J_t = fun(trial)
+            if _finite(r_t, J_t):
+                cost_t = 0.5 * float(r_t @ r_t)
+                if cost_t < cost:
+                    change = np.max(np.abs(trial - theta) / (np.abs(theta) + 1e-8))
+                    reduction = (cost - cost_t) / max(cost, 1e-300)
+                    theta, r, J, cost = trial, r_t, J_t, cost_t
+                    lam = max(lam / 3.0, 1e-12)
+                    improved = True
+                    if reduction < tol or change < 1e-9:
+                        return Solution(theta, r, J, cost, it, True, "converged")
+                    break
+            lam *= 10.0
+        if not improved:
+            return Solution(theta, r, J, cost, it, True, "no further decrease (local minimum)")
+    return Solution(theta, r, J, cost, max_iter, False, f"stopped after {max_iter} iterations")
+
+
+def correlation_time(e: np.ndarray) -> float:
+    """Integrated autocorrelation time of residuals ``e`` (samples, >= 1)."""
+    e = np.asarray(e, dtype=np.float64)
+    e = e - e.mean()
+    n = e.size
+    if n < 3:
+        return 1.0
+    spec = np.fft.rfft(e, 2 * n)
+    acf = np.fft.irfft(spec * np.conj(spec))[:n]
+    if acf[0] <= 0:
+        return 1.0
+    rho = acf / acf[0]
+    neg = np.nonzero(rho <= 0)[0]
+    stop = int(neg[0]) if neg.size else n
+    return float(max(1.0, 1.0 + 2.0 * np.sum(rho[1:stop])))
+
+
+def covariance(J: np.ndarray, r: np.ndarray, rcond: float = 1e-9, series=None):
+    """Covariance of θ at a least-squares solution and its degenerate directions.
+
+    ``series``: residual series (one per compared output, each (n,)) for the correlation
+    time; default ``r``. Returns ``(cov (k, k), condition, degenerate: set of column
+    indices loading on directions with singular value < rcond * largest)``.
+    """
+    m, k = J.shape
+    norms = np.linalg.norm(J, axis=0)
+    norms = np.where(norms > 0, norms, 1.0)
+    U, s, Vt = np.linalg.svd(J / norms, full_matrices=False)
+    good = s > rcond * s[0] if s.size and s[0] > 0 else np.zeros(k, dtype=bool)
+    degenerate = set()
+    for i in np.nonzero(~good)[0]:
+        degenerate |= set(np.nonzero(np.abs(Vt[i]) > 0.1)[0].tolist())
+    dof = max(m - k, 1)
+    taus = [correlation_time(e) for e in (series if series is not None else [r])]
+    sigma2 = float(r @ r) / dof * float(np.mean(taus))
+    V = Vt[good]
+    cov = sigma2 * (V.T / s[good] ** 2) @ V
+    cov = cov / norms[:, None] / norms[None, :]
+    condition = float(s[0] / s[-1]) if s.size and s[-1] > 0 else float("inf")
+    return cov, condition, degenerate

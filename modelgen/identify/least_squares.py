@@ -1,0 +1,394 @@
+"""Least-squares strategies on the law's casadi graph: algebraic laws and output error.
+
+* :class:`AlgebraicLeastSquares` — a law without states whose coefficient is an
+  expression of parameters and inputs (a Stribeck curve ``mu_k + (mu_s - mu_k)*exp(-v_r/v_s)``):
+  nonlinear least squares of the measured coefficient against the expression over the
+  application's samples (inputs smoothed quadratically). A bare-parameter coefficient
+  without inputs (Coulomb) has the closed form: the mean of the TV-smoothed coefficient.
+* :class:`OutputError` — laws with unmeasured states, or any law with states when asked:
+  simulate the law along the measured inputs from its initial state and minimise the
+  error of every measured output (:mod:`.casadi_law`, RK4 unrolled with ``mapaccum``).
+  The data are averaged over each ``oe_step`` so that the comparison grid is coarse but no
+  sample is thrown away; each output is weighted by the inverse of its noise level
+  (the RMS of raw minus TV-smoothed signal).
+
+Both solve by bounded Gauss–Newton with exact Jacobians (:mod:`.gauss_newton`) in
+transformed parameters: ``p = sign * exp(θ)`` for parameters whose default and bounds keep
+one sign, ``p = θ`` otherwise; ``fixed`` parameters stay at their defaults. The covariance
+is the Gauss–Newton one mapped to the parameters' units. A parameter in an exactly
+degenerate direction of the Jacobian, or with a standard error above ``max_rel_se`` times
+its value, is NaN and the application ``non-identifiable`` with the reason.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import bands as _bands
+from . import gauss_newton
+from .base import Estimator, downsample
+from .casadi_law import compiled
+
+__all__ = ["AlgebraicLeastSquares", "OutputError", "Transform"]
+
+
+class Transform:
+    """Free parameters <-> unconstrained θ (log for one-signed parameters)."""
+
+    def __init__(self, law, names, start: dict):
+        self.names = tuple(names)
+        self.index = [law.params.index(n) for n in self.names]
+        self.base = np.array([law.defaults.get(p, 0.0) for p in law.params], dtype=np.float64)
+        signs, lo, hi = [], [], []
+        for n in self.names:
+            ref = start.get(n, law.defaults.get(n, 0.0))
+            ref = ref if np.isfinite(ref) and ref != 0 else law.defaults.get(n, 0.0)
+            b = law.bounds.get(n)
+            one_signed = ref != 0 and (b is None or b[0] * b[1] > 0 and np.sign(b[0]) == np.sign(ref))
+            sign = float(np.sign(ref)) if one_signed else 0.0
+            signs.append(sign)
+            if b is None:
+                lo.append(-np.inf)
+                hi.append(np.inf)
+            elif sign:
+                ends = sorted(np.log(np.abs(b)))
+                lo.append(ends[0])
+                hi.append(ends[1])
+            else:
+                lo.append(b[0])
+                hi.append(b[1])
+        self.signs = np.array(signs)
+        self.lower, self.upper = np.array(lo), np.array(hi)
+
+    def to_theta(self, values: dict) -> np.ndarray:
+        out = []
+        for n, sign in zip(self.names, self.signs):
+            v = float(values[n])
+            if sign:
+                v = np.log(abs(v)) if np.isfinite(v) and v * sign > 0 else np.log(abs(self.base[self.index[self.names.index(n)]]))
+            out.append(v)
+        return np.clip(np.array(out, dtype=np.float64), self.lower, self.upper)
+
+    def full(self, theta: np.ndarray, base=None) -> np.ndarray:
+        """All law parameters (n_p,) from θ (k,): the free ones from θ, the rest from ``base``."""
+        p = (self.base if base is None else base).copy()
+        p[self.index] = np.where(self.signs != 0, self.signs * np.exp(theta), theta)
+        return p
+
+    def jacobian_factor(self, theta: np.ndarray) -> np.ndarray:
+        """dp/dθ (k,) for the free parameters."""
+        return np.where(self.signs != 0, self.signs * np.exp(theta), 1.0)
+
+
+class _LeastSquares(Estimator):
+    """Shared machinery: transform, solve, covariance, identifiability, status."""
+
+    def _free(self) -> tuple[str, ...]:
+        return tuple(p for p in self.law.params if p not in self.law.fixed)
+
+    def _residual(self, theta: np.ndarray, shift=None):  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def _solve(self, start: dict):
+        """Gauss–Newton from ``start`` (name -> value); sets params_, covariance_, status_."""
+        law, opts = self.law, self.options
+        free = self._free()
+        self.transform_ = Transform(law, free, start)
+        extra = self._extra0()
+        theta0 = np.concatenate([self.transform_.to_theta({n: start.get(n, law.defaults.get(n, 0.0))
+                                                           for n in free}), extra])
+        self.lower_ = np.concatenate([self.transform_.lower, np.full(extra.size, -np.inf)])
+        self.upper_ = np.concatenate([self.transform_.upper, np.full(extra.size, np.inf)])
+        solution = gauss_newton.solve(lambda t: self._residual(t), theta0, self.lower_, self.upper_,
+                                      max_iter=opts.max_iter)
+        self.solution_ = solution
+        self.diagnostics_.update({"gauss_newton_iterations": solution.iterations, "cost": solution.cost,
+                                  "converged": solution.converged})
+        if not np.isfinite(solution.cost):
+            self.status_, self.reason_ = "failed", f"least squares: {solution.message}"
+            return False
+        cov_theta, condition, degenerate = gauss_newton.covariance(
+            solution.J, solution.r, opts.rcond, series=self._series(solution.r))
+        k = len(free)
+        cov_theta = cov_theta[:k, :k]
+        degenerate = {i for i in degenerate if i < k}
+        p = self.transform_.full(solution.theta[:k])
+        factor = self.transform_.jacobian_factor(solution.theta[:k])
+        cov = cov_theta * factor[:, None] * factor[None, :]
+        errors = np.sqrt(np.abs(np.diag(cov)))
+        self.diagnostics_["condition_number"] = condition
+        values = dict(zip(law.params, p.tolist()))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rel = errors / np.abs([values[n] for n in free])
+        for n, e in zip(free, rel):
+            self.diagnostics_[f"rel_se_{n}"] = float(e)
+        blocked = sorted(set(degenerate) | {i for i, e in enumerate(rel) if not e <= opts.max_rel_se})
+        parts = []
+        if degenerate:
+            parts.append(f"{', '.join(free[i] for i in sorted(degenerate))} not separable: the outputs do not "
+                         f"change independently with them (rank-deficient Jacobian, condition {condition:.3g})")
+        vague = [i for i in blocked if i not in degenerate]
+        if vague:
+            parts.append(f"{', '.join(free[i] for i in vague)} not determined by the data (standard error > "
+                         f"{opts.max_rel_se:g} x value)")
+        if parts:
+            parts[-1] += "; the inputs or states do not vary enough within the application"
+        for i in blocked:
+            values[free[i]] = float("nan")
+        keep = [i for i in range(len(free)) if i not in blocked]
+        self.params_ = values
+        self.covariance_ = {"names": [free[i] for i in keep], "matrix": cov[np.ix_(keep, keep)]}
+        self.status_ = "non-identifiable" if blocked else "ok"
+        self.reason_ = "; ".join(parts)
+        return True
+
+    def _series(self, r):
+        return [r]
+
+    def _extra0(self) -> np.ndarray:
+        """Start of unknowns beyond the parameters (free initial states)."""
+        return np.zeros(0)
+
+    def refit(self, shifts) -> np.ndarray:
+        """Refits to data shifted by constants on the band outputs: Gauss–Newton from the fit."""
+        shifts = np.atleast_2d(np.asarray(shifts, dtype=np.float64))
+        out = np.full((shifts.shape[0], len(self.law.params)), np.nan)
+        if self._refitter is not None:
+            return self._refitter(shifts)
+        if self.status_ != "ok":
+            return out
+        theta = self.solution_.theta
+        for k, d in enumerate(shifts):
+            sol = gauss_newton.solve(lambda t, d=d: self._residual(t, d), theta, self.lower_, self.upper_,
+                                     max_iter=max(5, self.options.max_iter // 4))
+            if np.isfinite(sol.cost):
+                out[k] = self.transform_.full(sol.theta[:len(self.transform_.names)])
+        return out
+
+
+class ConstantRefit:
+    """Refit of a bare-parameter coefficient to shifted data: ``mean + d`` (picklable).
+
+    The band's ends are the measured extremes themselves (``min``, ``max``), not
+    ``mean + (extreme - mean)``, which can differ in the last bit.
+    """
+
+    def __init__(self, index: int, n_params: int, mean: float, lo: float, hi: float, band: tuple):
+        self.index, self.n_params = index, n_params
+        self.mean, self.lo, self.hi, self.band = mean, lo, hi, band
+
+    def __call__(self, shifts: np.ndarray) -> np.ndarray:
+        out = np.full((shifts.shape[0], self.n_params), np.nan)
+        d = shifts[:, 0]
+        value = self.mean + d
+        value = np.where(d == self.band[0], self.lo, np.where(d == self.band[1], self.hi, value))
+        out[:, self.index] = value
+        return out
+
+
+class AlgebraicLeastSquares(_LeastSquares):
+    """Nonlinear least squares of the coefficient against ``coefficient(params, inputs)``."""
+
+    strategy = "algebraic"
+
+    def fit(self, application, signals=None) -> AlgebraicLeastSquares:
+        signals = self._start(application, signals)
+        if signals is None:
+            return self
+        law, opts = self.law, self.options
+        mu_s, _ = self._coefficient_statistics(signals)
+        output = law.bands[0] if law.bands else next(iter(law.outputs))
+        if law.coefficient in law.params and not law.inputs:
+            return self._constant(mu_s, output, signals)
+        self.u_ = np.array([signals.quadratic(law.column(n), opts.tau_inputs) for n in law.inputs])
+        self.y_ = signals.raw(self.coefficient_column())
+        if not (np.all(np.isfinite(self.u_)) and np.all(np.isfinite(self.y_))):
+            self.reason_ = "non-finite samples"
+            return self
+        noise = float(np.sqrt(np.mean((self.y_ - mu_s) ** 2)))
+        self.w_ = 1.0 / max(noise, 1e-12 * max(np.abs(self.y_).max(), 1.0))
+        self.casadi_ = compiled(law.law)
+        self._function = self.casadi_.residual_function(self.u_.shape[1])
+        if not self._solve(dict(law.defaults)):
+            return self
+        fitted = self._curve(self.transform_.full(self.solution_.theta))
+        self.fitted_ = fitted
+        resid = self.y_ - fitted
+        ss = float(np.sum((self.y_ - self.y_.mean()) ** 2))
+        self.diagnostics_["r2_mu"] = float(1.0 - resid @ resid / ss) if ss > 0 else float("nan")
+        if self.status_ == "ok":
+            self._band(mu_s, fitted, output, signals)
+        return self
+
+    def _constant(self, mu_s, output, signals):
+        law = self.law
+        stats = self.coefficient_stats_
+        mean = stats["mu_mean"]
+        self.params_ = {p: (mean if p == law.coefficient else law.defaults.get(p, float("nan"))) for p in law.params}
+        self.status_, self.reason_ = "ok", ""
+        band = (stats["mu_min"] - mean, stats["mu_max"] - mean)
+        self.bands_ = {output: band}
+        self.covariance_ = {"names": [law.coefficient],
+                            "matrix": np.array([[float(np.var(mu_s)) / max(signals.n, 1)]])}
+        idx = downsample(signals.n, self.options.trace_points) if self.options.trace_points else None
+        if idx is not None:
+            self.trace_ = {"time": signals.time[idx], "measured": {output: mu_s[idx]},
+                           "simulated": {output: np.full(idx.size, mean)}}
+        self._refitter = ConstantRefit(law.params.index(law.coefficient), len(law.params), mean,
+                                       stats["mu_min"], stats["mu_max"], band)
+        return self
+
+    def _curve(self, p: np.ndarray) -> np.ndarray:
+        n = self.u_.shape[1]
+        _, H = self.casadi_.simulate_function(n)(p, [], [], self.u_, 0.0)
+        return np.asarray(H, dtype=np.float64)[0]
+
+    def _residual(self, theta, shift=None):
+        p = self.transform_.full(theta)
+        target = self.y_ if shift is None else self.y_ + shift[0]
+        r, J = self._function(p, [], [], self.u_, target[None, :], np.array([[self.w_]]), 0.0)
+        r = np.asarray(r, dtype=np.float64).ravel()
+        J = np.asarray(J, dtype=np.float64)[:, self.transform_.index] * self.transform_.jacobian_factor(theta)
+        return r, J
+
+    def _band(self, mu_s, fitted, output, signals):
+        self.bands_ = {output: _bands.bias_band(mu_s, fitted)}
+        self.diagnostics_[f"rmse_sim_{output}"] = float(np.sqrt(np.mean((mu_s - fitted) ** 2)))
+        idx = downsample(signals.n, self.options.trace_points) if self.options.trace_points else None
+        if idx is not None:
+            self.trace_ = {"time": signals.time[idx], "measured": {output: mu_s[idx]},
+                           "simulated": {output: fitted[idx]}}
+
+
+def block_means(x: np.ndarray, stride: int) -> np.ndarray:
+    """Means of ``x`` (..., n) over windows of ``stride`` samples centred on every
+    ``stride``-th sample (windows truncated at the ends)."""
+    if stride <= 1:
+        return x
+    n = x.shape[-1]
+    csum = np.concatenate([np.zeros(x.shape[:-1] + (1,)), np.cumsum(x, axis=-1)], axis=-1)
+    centres = np.arange(0, n, stride)
+    half = stride // 2
+    a = np.clip(centres - half, 0, n)
+    b = np.clip(centres + stride - half, 0, n)
+    return (csum[..., b] - csum[..., a]) / (b - a)
+
+
+class OutputError(_LeastSquares):
+    """Simulate the law along the measured inputs and fit its measured outputs (casadi).
+
+    ``start``: optional initial parameters (e.g. the equation-error estimate); default the
+    law's defaults.
+    """
+
+    strategy = "output-error"
+
+    def __init__(self, law, options=None, start: dict | None = None):
+        super().__init__(law, options)
+        self.start = start
+
+    def fit(self, application, signals=None) -> OutputError:
+        signals = self._start(application, signals)
+        if signals is None:
+            return self
+        law, opts = self.law, self.options
+        mu_s, _ = self._coefficient_statistics(signals)
+        stride = max(1, int(round(opts.oe_step / signals.dt))) if opts.oe_step > 0 else 1
+        self.stride_ = stride
+        self.nodes_ = np.arange(0, signals.n, stride)
+        smoothed, raw = {}, {}
+        coefficient_column = self.coefficient_column()
+        for name, column in law.outputs.items():
+            alpha = opts.alpha_mu if column == coefficient_column else opts.alpha_T
+            smoothed[name] = mu_s if column == coefficient_column else signals.tvr(column, alpha, opts.tvr_tol)[0]
+            raw[name] = signals.raw(column)
+        inputs = np.array([signals.quadratic(law.column(n), opts.tau_inputs) for n in law.inputs])
+        if not all(np.all(np.isfinite(v)) for v in (*raw.values(), inputs)):
+            self.reason_ = "non-finite samples"
+            return self
+        self.smoothed_ = smoothed
+        self.u_ = inputs[:, self.nodes_] if inputs.size else np.zeros((0, self.nodes_.size))
+        self.y_ = np.array([block_means(raw[name], stride) for name in law.outputs])
+        noise = np.array([np.sqrt(np.mean((raw[k] - smoothed[k]) ** 2)) for k in law.outputs])
+        self.w_ = 1.0 / np.maximum(noise, 1e-12 * np.maximum(np.abs(self.y_).max(axis=1), 1.0))
+        self.dt_ = signals.dt * stride
+        free_states = tuple(s for s, mode in law.initial_state.items() if mode == "free")
+        self.casadi_ = compiled(law.law, law.measured_states, free_states)
+        self.xm_ = np.array([smoothed[s][0] for s in self.casadi_.measured_states])
+        self._function = self.casadi_.residual_function(self.nodes_.size)
+        self.n_free_states_ = len(self.casadi_.free_states)
+        self.solution_ = None
+        start = dict(law.defaults)
+        start.update({k: v for k, v in (self.start or {}).items() if np.isfinite(v)})
+        if not self._solve(start):
+            return self
+        self._finish(signals)
+        return self
+
+    def _extra0(self) -> np.ndarray:
+        """Free initial states start at the first averaged value of the output of the same
+        name, else at 1."""
+        names = list(self.law.outputs)
+        return np.array([self.y_[names.index(s), 0] if s in names else 1.0 for s in self.casadi_.free_states])
+
+    def _residual(self, theta, shift=None):
+        k = len(self.transform_.names)
+        p = self.transform_.full(theta[:k])
+        z = theta[k:]
+        target = self.y_
+        if shift is not None:
+            target = target.copy()
+            for b, name in enumerate(self.law.bands[:len(shift)]):
+                target[list(self.law.outputs).index(name)] += shift[b]
+        r, J = self._function(p, z, self.xm_, self.u_, target, self.w_[:, None], self.dt_)
+        r = np.asarray(r, dtype=np.float64).ravel()
+        J = np.asarray(J, dtype=np.float64)
+        Jp = J[:, self.transform_.index] * self.transform_.jacobian_factor(theta[:k])
+        return r, np.hstack([Jp, J[:, self.casadi_.n_p:]])
+
+    def _z0(self):
+        if not self.n_free_states_:
+            return np.zeros(0)
+        return self.solution_.theta[len(self.transform_.names):]
+
+    def _series(self, r):
+        n_out = len(self.law.outputs)
+        return [r[i::n_out] for i in range(n_out)]
+
+    def simulate(self, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States (n_x, n_nodes) and outputs (n_out, n_nodes) on the comparison grid."""
+        X, H = self.casadi_.simulate_function(self.nodes_.size)(params, self._z0(), self.xm_, self.u_, self.dt_)
+        return np.asarray(X, dtype=np.float64), np.asarray(H, dtype=np.float64)
+
+    def cost_at(self, params: dict) -> float:
+        """½‖r‖² of the output error at the given parameters (inf if not finite)."""
+        p = np.array([params.get(k, self.law.defaults.get(k, np.nan)) for k in self.law.params], dtype=np.float64)
+        if not np.all(np.isfinite(p)):
+            return float("inf")
+        r, _ = self._function(p, self._z0(), self.xm_, self.u_, self.y_, self.w_[:, None], self.dt_)
+        r = np.asarray(r, dtype=np.float64).ravel()
+        return 0.5 * float(r @ r) if np.all(np.isfinite(r)) else float("inf")
+
+    def _finish(self, signals):
+        p = self.transform_.full(self.solution_.theta[:len(self.transform_.names)])
+        _, H = self.simulate(p)
+        if not np.all(np.isfinite(H)):
+            self.status_, self.reason_ = "failed", "the fitted law diverges when simulated over the application"
+            return
+        measured = {k: self.smoothed_[k][self.nodes_] for k in self.law.outputs}
+        simulated = dict(zip(self.law.outputs, H))
+        for name, y in zip(self.law.outputs, self.y_):
+            ss = float(np.sum((y - y.mean()) ** 2))
+            resid = y - simulated[name]
+            self.diagnostics_[f"r2_{name}"] = float(1.0 - resid @ resid / ss) if ss > 0 else float("nan")
+        if self.status_ != "ok":
+            return
+        for name in self.law.bands:
+            self.bands_[name] = _bands.bias_band(measured[name], simulated[name])
+        for name in self.law.outputs:
+            self.diagnostics_[f"rmse_sim_{name}"] = float(np.sqrt(np.mean((measured[name] - simulated[name]) ** 2)))
+        if self.options.trace_points:
+            idx = downsample(self.nodes_.size, self.options.trace_points)
+            self.trace_ = {"time": signals.time[self.nodes_][idx],
+                           "measured": {k: v[idx] for k, v in measured.items()},
+                           "simulated": {k: v[idx] for k, v in simulated.items()}}

@@ -1,0 +1,143 @@
+"""Parameters shared by every application of a procedure, fitted jointly.
+
+A law's ``[fit] shared = [...]`` names parameters with one value for the whole procedure
+(e.g. a characteristic slip distance of the pad material), while the others stay
+per application. After the per-application pass (every parameter free), the joint
+least-squares problem over all usable applications
+
+    min over (θ_shared, θ_1 … θ_n)  Σ_i ½ ‖r_i(θ_shared, θ_i)‖²
+
+is solved by Gauss–Newton with the block-arrow structure eliminated by the Schur
+complement: per application the local normal equations are factorised, the shared step
+solves the reduced system, the local steps follow. Start: the median of the
+per-application estimates. The covariance of the shared parameters is the inverse of the
+reduced (Schur) matrix times the pooled residual variance. Every application reports the
+shared values (column ``shared`` in the diagnostics); applications that were not usable
+in the per-application pass keep their status.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import gauss_newton
+from .base import Signals
+
+
+def _rebuild(app, law, options):
+    from .fit import STRATEGIES, choose_strategy
+
+    return STRATEGIES[choose_strategy(law, options)](law, options).fit(app, Signals(app))
+
+
+def fit_shared(apps, law, fits, options, max_iter: int = 20) -> list:
+    """Joint fit of ``law.shared`` over ``apps`` given the per-application ``fits``; returns new fits."""
+    usable = [i for i, f in enumerate(fits) if f.status == "ok" and getattr(apps[i], "status", "ok") == "ok"]
+    if not usable:
+        return fits
+    ests = {i: _rebuild(apps[i], law, options) for i in usable}
+    ests = {i: e for i, e in ests.items() if e.status_ == "ok" and hasattr(e, "transform_")}
+    if not ests:
+        return fits
+    names = ests[next(iter(ests))].transform_.names
+    shared_idx = [names.index(p) for p in law.shared]
+    local_idx = [k for k in range(len(names)) if k not in shared_idx]
+    thetas = {i: e.solution_.theta.copy() for i, e in ests.items()}
+    shared = np.median(np.array([thetas[i][shared_idx] for i in ests]), axis=0)
+    for i in ests:
+        thetas[i][shared_idx] = shared
+
+    def total(th):
+        parts = {i: ests[i]._residual(th[i]) for i in ests}
+        return parts, sum(0.5 * float(r @ r) for r, _ in parts.values())
+
+    parts, cost = total(thetas)
+    lam = 1e-3
+    for _ in range(max_iter):
+        step = _schur_step(parts, shared_idx, local_idx, lam)
+        if step is None:
+            break
+        trial = {i: thetas[i] + step[i] for i in ests}
+        new_parts, new_cost = total(trial)
+        if np.isfinite(new_cost) and new_cost < cost:
+            done = (cost - new_cost) < 1e-10 * cost
+            thetas, parts, cost, lam = trial, new_parts, new_cost, max(lam / 3, 1e-12)
+            if done:
+                break
+        else:
+            lam *= 10
+            if lam > 1e8:
+                break
+    return _records(fits, ests, thetas, parts, shared_idx, local_idx, law)
+
+
+def _schur_step(parts, shared_idx, local_idx, lam):
+    k = len(shared_idx)
+    S = np.zeros((k, k))
+    g = np.zeros(k)
+    local = {}
+    for i, (r, J) in parts.items():
+        others = [c for c in range(J.shape[1]) if c not in shared_idx]
+        Js, Jl = J[:, shared_idx], J[:, others]
+        Hll = Jl.T @ Jl
+        Hll = Hll + lam * np.diag(np.maximum(np.diag(Hll), 1e-12))
+        Hsl = Js.T @ Jl
+        gl, gs = Jl.T @ r, Js.T @ r
+        try:
+            inv_l = np.linalg.solve(Hll, np.column_stack([Hsl.T, gl]))
+        except np.linalg.LinAlgError:
+            return None
+        Hss = Js.T @ Js
+        S += Hss + lam * np.diag(np.maximum(np.diag(Hss), 1e-12)) - Hsl @ inv_l[:, :k]
+        g += gs - Hsl @ inv_l[:, k]
+        local[i] = (inv_l, Hsl)
+    try:
+        ds = np.linalg.solve(S, -g)
+    except np.linalg.LinAlgError:
+        return None
+    steps = {}
+    for i, (inv_l, _) in local.items():
+        dl = -inv_l[:, -1] - inv_l[:, :k] @ ds
+        n = parts[i][1].shape[1]
+        step = np.zeros(n)
+        step[shared_idx] = ds
+        others = [c for c in range(n) if c not in shared_idx]
+        step[others] = dl
+        steps[i] = step
+    return steps
+
+
+def _records(fits, ests, thetas, parts, shared_idx, local_idx, law):
+    out = list(fits)
+    k = len(shared_idx)
+    S = np.zeros((k, k))
+    rr, m = 0.0, 0
+    for i, (r, J) in parts.items():
+        Js = J[:, shared_idx]
+        others = [c for c in range(J.shape[1]) if c not in shared_idx]
+        Jl = J[:, others]
+        Hll_inv = np.linalg.pinv(Jl.T @ Jl)
+        S += Js.T @ Js - Js.T @ Jl @ Hll_inv @ Jl.T @ Js
+        rr += float(r @ r)
+        m += r.size
+    sigma2 = rr / max(m - k, 1)
+    cov_shared = sigma2 * np.linalg.pinv(S)
+    for i, est in ests.items():
+        theta = thetas[i]
+        est.solution_ = gauss_newton.Solution(theta, *parts[i], 0.5 * float(parts[i][0] @ parts[i][0]), 0, True,
+                                              "joint fit of shared parameters")
+        p = est.transform_.full(theta[:len(est.transform_.names)])
+        est.params_ = dict(zip(law.params, p.tolist()))
+        est.bands_ = {}
+        if hasattr(est, "_finish"):
+            est._finish(est.signals_)
+        elif hasattr(est, "_band"):
+            est.fitted_ = est._curve(p)
+            est._band(est.signals_.tvr(est.coefficient_column(), est.options.alpha_mu, est.options.tvr_tol)[0],
+                      est.fitted_, law.bands[0], est.signals_)
+        factor = est.transform_.jacobian_factor(theta[:len(est.transform_.names)])[shared_idx]
+        est.diagnostics_["shared"] = ", ".join(law.shared)
+        for j, name in enumerate(law.shared):
+            est.diagnostics_[f"se_shared_{name}"] = float(np.sqrt(abs(cov_shared[j, j])) * abs(factor[j]))
+        out[i] = est.result()
+    return out
