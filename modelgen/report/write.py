@@ -15,8 +15,7 @@ from . import figures as F
 from ..atomic import write_bytes, write_text
 from .html import FigureItem, render
 
-_BASE_COLUMNS = ["model", "application", "status", "reason", "mu_mean", "mu_min", "mu_max",
-                 "band_mu_lo", "band_mu_hi", "band_T_lo", "band_T_hi"]
+_BASE_COLUMNS = ["model", "application", "status", "strategy", "reason", "mu_mean", "mu_min", "mu_max"]
 _TAIL_COLUMNS = ["max_re_nominal", "max_re_min", "max_re_max", "stable_nominal"]
 
 
@@ -63,31 +62,36 @@ def application_rows(result) -> tuple[list[str], list[dict]]:
     ``<name>_model`` for laws that are rescaled; max Re in 1/s.
     """
     param_cols: list[str] = []
+    band_cols: list[str] = []
     for ms in result.models.values():
+        rescaled = "similarity" in ms.summary
+        for output in ms.summary.get("bands", []):
+            for end in ("lo", "hi"):
+                if f"band_{output}_{end}" not in band_cols:
+                    band_cols.append(f"band_{output}_{end}")
         for k in ms.parameter_names:
             if k not in param_cols:
                 param_cols.append(k)
-            if ms.grid.dim == 2 and f"{k}_model" not in param_cols:
+            if rescaled and f"{k}_model" not in param_cols:
                 param_cols.append(f"{k}_model")
     rows = []
     for ms in result.models.values():
+        rescaled = "similarity" in ms.summary
         for i, rec in enumerate(ms.records):
             row = {"model": ms.name, "application": rec.application, "status": rec.status,
-                   "reason": rec.reason}
+                   "strategy": rec.strategy, "reason": rec.reason}
             row.update({k: rec.coulomb.get(k) for k in ("mu_mean", "mu_min", "mu_max")})
-            if "mu" in rec.bands:
-                row["band_mu_lo"], row["band_mu_hi"] = rec.bands["mu"]
-            if "T_p" in rec.bands:
-                row["band_T_lo"], row["band_T_hi"] = rec.bands["T_p"]
+            for output, (lo, hi) in rec.bands.items():
+                row[f"band_{output}_lo"], row[f"band_{output}_hi"] = lo, hi
             for k in ms.parameter_names:
                 row[k] = rec.params.get(k)
-                if ms.grid.dim == 2:
+                if rescaled:
                     row[f"{k}_model"] = ms.params_model[k][i]
             nominal = ms.nominal[i]
             row["max_re_nominal"], row["max_re_min"], row["max_re_max"] = nominal, ms.lower[i], ms.upper[i]
             row["stable_nominal"] = bool(nominal < 0) if np.isfinite(nominal) else None
             rows.append(row)
-    return _BASE_COLUMNS + param_cols + _TAIL_COLUMNS, rows
+    return _BASE_COLUMNS + band_cols + param_cols + _TAIL_COLUMNS, rows
 
 
 def applications_csv(result) -> str:
@@ -118,7 +122,7 @@ def build_figures(result) -> list[FigureItem]:
             f"give P(stable) = {p['nominal']:.3f} with the α = 0 interval [{p['min']:.3f}, {p['max']:.3f}].",
             F.stability_cdfs(f"{ms.label} friction model", ms.nominal, ms.lower, ms.upper, p)))
     for name, ms in models.items():
-        if ms.grid.dim == 2:
+        if "similarity" in ms.summary or ms.summary.get("friction_law_states"):
             items.append(FigureItem(
                 f"parameters_{name}.png", f"{ms.label}: identified parameters (paper Fig. 12)",
                 "Histograms of the friction-law parameters identified per application, in model units "
@@ -134,7 +138,7 @@ def build_figures(result) -> list[FigureItem]:
                 "Measured minus modelled signal over the application (left) and its histogram (right). "
                 "The range of the bias is the application's model-error band.",
                 F.bias_terms(f"{ms.label}, application #{ex['application']}", ex["time"], b,
-                             {"T_p": "°C"})))
+                             _units(ms))))
     if len(models) > 1:
         items.append(FigureItem(
             "comparison_nominal.png", "Nominal max Re(λ) of the friction models (paper Fig. 15)",
@@ -164,6 +168,14 @@ def build_figures(result) -> list[FigureItem]:
         "grid over each band); bars: bootstrap confidence interval of the nominal value from the finite "
         "number of applications.", F.fuzzy_membership(fz)))
     return items
+
+
+def _units(ms) -> dict:
+    """Units of the band outputs of a model (for the bias figure axes)."""
+    from .. import registry
+
+    law = registry.model(ms.name).symbolic.friction_law
+    return {k: law.units.get(k, "") for k in ms.summary.get("bands", []) if law.units.get(k, "") not in ("", "-")}
 
 
 def failures(result) -> list[dict]:

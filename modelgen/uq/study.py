@@ -100,23 +100,12 @@ def label_of(model) -> str:
     return str(name).replace("_", " ").title()
 
 
-def reference_power(model_name: str, backend: str) -> float:
-    """|F_n0 * v_belt| of the model's equilibrium at its default parameters (model units)."""
-    model = registry.model(model_name)
-    ev = registry.evaluator(model_name, backend)
-    eq = ev.equilibrium({})
-    p = model.parameters
-    f_n0 = -p["k2"] * float(np.asarray(eq["x2"]).ravel()[0])
-    return abs(f_n0 * p["v_belt"])
-
-
-def _model_units(model_name: str, params: dict, s: float) -> dict:
-    """Law parameters name -> (N,) from tribometer to model units (scale factor ``s``)."""
-    if not law_of(registry.model(model_name)).states:
-        return dict(params)
+def _model_units(model_name: str, params: dict, s) -> dict:
+    """Law parameters name -> (N,) from tribometer to model units (scale factor ``s``,
+    scalar or (N,)), as the law file's ``[similarity]`` declares."""
     from ..data import scaling
 
-    return scaling.to_model_units(params, s)
+    return scaling.to_model_units(params, 1.0 if s is None else s, law_of(registry.model(model_name)))
 
 
 def _max_real(model_name: str, backend: str, params: dict) -> np.ndarray:
@@ -141,24 +130,15 @@ def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s: float |
     model = registry.model(name)
     law = law_of(model)
     names = tuple(str(p) for p in law.params)
-    dim = 2 if law.states else 1
-    grid = fuzzy.Grid(dim, opts.alphas)
+    grid = fuzzy.Grid(len(law.bands), opts.alphas)
     n, P = len(records), len(grid)
     ok = np.array([r.status == "ok" for r in records], dtype=bool)
     idx = np.flatnonzero(ok)
     raw = np.full((n, P, len(names)), np.nan)
     for i in idx:
-        r = records[i]
-        if dim == 1:
-            lo, hi = r.bands["mu"]
-            raw[i, :, 0] = r.params[names[0]] + grid.shifts([lo], [hi])[:, 0]
-            if r.coulomb:  # the band's ends are the measured extremes themselves, not mean + (x - mean)
-                raw[i, grid.points[:, 0] == -1.0, 0] = r.coulomb["mu_min"]
-                raw[i, grid.points[:, 0] == 1.0, 0] = r.coulomb["mu_max"]
-        else:
-            raw[i] = r.grid_params
+        raw[i] = records[i].grid_params
     flat = {k: raw[idx].reshape(-1, len(names))[:, j] for j, k in enumerate(names)}
-    model_flat = _model_units(name, flat, s) if dim == 2 else flat
+    model_flat = _model_units(name, flat, s)
     values = np.full((n, P), np.nan)
     if idx.size:
         values[idx] = _max_real(name, opts.backend, model_flat).reshape(idx.size, P)
@@ -166,7 +146,7 @@ def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s: float |
     invalid = ok & ~np.isfinite(nominal)
     if invalid.any():
         peak_params = {k: raw[invalid][:, grid.peak, j] for j, k in enumerate(names)}
-        peak_model = _model_units(name, peak_params, s) if dim == 2 else peak_params
+        peak_model = _model_units(name, peak_params, s)
         reasons = _validity_reasons(name, opts.backend, peak_model)
         for i, why in zip(np.flatnonzero(invalid), reasons):
             records[i].status = "failed"
@@ -201,12 +181,16 @@ def _summarise(ms: ModelStudy, opts: StudyOptions) -> dict:
         {"nominal": ms.nominal, "min": ms.upper, "max": ms.lower},
         n_boot=opts.n_boot, seed=opts.seed, level=opts.ci_level)
     meta = boot.pop("_meta")
-    mu_w = [r.bands["mu"][1] - r.bands["mu"][0] for r, v in zip(ms.records, valid) if v and "mu" in r.bands]
-    t_w = [r.bands["T_p"][1] - r.bands["T_p"][0] for r, v in zip(ms.records, valid) if v and "T_p" in r.bands]
-    band = {"mu_width_mean": float(np.mean(mu_w)) if mu_w else float("nan"),
-            "mu_width_median": float(np.median(mu_w)) if mu_w else float("nan")}
-    if t_w:
-        band["T_width_mean"] = float(np.mean(t_w))
+    band = {}
+    for output in law_of(registry.model(ms.name)).bands:
+        widths = [r.bands[output][1] - r.bands[output][0] for r, v in zip(ms.records, valid)
+                  if v and output in r.bands]
+        band[f"{output}_width_mean"] = float(np.mean(widths)) if widths else float("nan")
+        band[f"{output}_width_median"] = float(np.median(widths)) if widths else float("nan")
+    strategies: dict[str, int] = {}
+    for r in ms.records:
+        if r.strategy:
+            strategies[r.strategy] = strategies.get(r.strategy, 0) + 1
     n_fail = int(np.sum(~valid))
     reasons: dict[str, int] = {}
     for r, v in zip(ms.records, valid):
@@ -215,6 +199,9 @@ def _summarise(ms: ModelStudy, opts: StudyOptions) -> dict:
     return {
         "label": ms.label,
         "friction_law": ms.law,
+        "friction_law_states": len(law_of(registry.model(ms.name)).states),
+        "bands": list(law_of(registry.model(ms.name)).bands),
+        "strategies": strategies,
         "p_stable": {"nominal": cdf.p_stable(ms.nominal), "min": cdf.p_stable(ms.upper),
                      "max": cdf.p_stable(ms.lower),
                      "method": "alpha = 1: fitted law; alpha = 0: corners of the band (and the fitted law)"},
@@ -274,8 +261,9 @@ def _versions() -> dict:
 
 
 def _comparison(summaries: dict) -> dict | None:
-    plain = [k for k, s in summaries.items() if s["fuzzy"]["band_dimensions"] == 1]
-    rich = [k for k, s in summaries.items() if s["fuzzy"]["band_dimensions"] == 2]
+    plain = [k for k, s in summaries.items() if s["friction_law_states"] == 0]
+    most = max(s["friction_law_states"] for s in summaries.values())
+    rich = [k for k, s in summaries.items() if s["friction_law_states"] == most and most > 0]
     if not plain or not rich:
         return None
     a, b = summaries[plain[0]], summaries[rich[0]]
@@ -300,7 +288,7 @@ def _comparison(summaries: dict) -> dict | None:
 
 def _headline(summaries: dict) -> str:
     """One sentence for the reader: the result of the most detailed friction model."""
-    name = max(summaries, key=lambda k: summaries[k]["fuzzy"]["band_dimensions"])
+    name = max(summaries, key=lambda k: summaries[k]["friction_law_states"])
     r = summaries[name]
     p, ci = r["p_stable"], r["bootstrap"]["nominal"]
     return (f"With the {r['label']} friction law, {100 * p['nominal']:.1f} % of the procedure's "
@@ -316,32 +304,74 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
               stages: Stages | None = None) -> StudyResult:
     """Run the whole study; ``data`` None uses the built-in synthetic procedure.
 
+    Load (models, data, similarity) -> identify (one fit driver over the executor) ->
+    analyse (max Re on every band grid) -> summarise (CDFs, fuzzy cuts, bootstrap).
     Returns a :class:`StudyResult`; nothing is written (see :mod:`modelgen.report.write`).
     """
-    from .. import __version__  # noqa: F401  (import check; version read in _versions)
-
     stages = stages or Stages(quiet=True)
     executor = executor or Executor()
+    options, models, sources = _load_models(options, stages)
+    path, procedure, apps, scales = _load_data(data, columns, options, models, stages)
+    by_model = _identify(apps, options, executor, stages)
+    with stages.stage("stability"):
+        studies = {n: _analyse(n, by_model[n], options, scales.get(n, {}).get("s")) for n in options.models}
+        for n, ms in studies.items():
+            ms.source = sources[n]
+    _require_usable(studies, path)
+    with stages.stage("statistics"):
+        summaries = {n: _summarise(ms, options) for n, ms in studies.items()}
+        for n, ms in studies.items():
+            ms.summary = summaries[n]
+            if n in scales:
+                ms.summary["similarity"] = scales[n]
+    if options.mc > 0:
+        for k, ms in enumerate(studies.values()):
+            ms.summary["monte_carlo"] = _monte_carlo(ms, options, executor, k, stages)
+    with stages.stage("bias example"):
+        example = _example(apps, studies, options)
+    summary = _summary(summaries, path, data is None, procedure, apps, scales, models, options, executor, stages)
+    return StudyResult(summary, studies, _mean_cof(apps, by_model), example,
+                       np.array([int(a.id) for a in apps], dtype=np.int64))
+
+
+def _load_models(options: StudyOptions, stages: Stages):
+    """Load every model once (registry) and build its evaluator; names must be distinct."""
+    from ..errors import UserError
+
     with stages.stage("models"):
         sources = {registry.model(given).name: str(given) for given in options.models}
         if len(sources) < len(options.models):
-            from ..errors import UserError
-
             raise UserError("--models names the same model twice")
         options = replace(options, models=tuple(sources))
         models = {n: registry.model(n) for n in options.models}
         for n in options.models:
             registry.evaluator(n, options.backend)
-        stateful = [n for n, m in models.items() if law_of(m).states]
-    with stages.stage("data"):
-        from ..data import default_procedure, open_procedure
+    return options, models, sources
 
+
+def _load_data(data, columns, options: StudyOptions, models: dict, stages: Stages):
+    """Open the procedure, stream its applications and compute each model's similarity."""
+    from ..data import default_procedure, open_procedure
+
+    with stages.stage("data"):
         path = Path(data) if data is not None else default_procedure()
         procedure = open_procedure(path, columns)
         apps = list(procedure.applications())
-        scaling_info = _scaling(procedure, stateful[0], options.backend) if stateful else None
-        s = scaling_info["s"] if scaling_info else None
-    laws = {n: prepared_law(n) for n in options.models}
+        scales = {n: _scaling(apps, m, options.backend) for n, m in models.items()
+                  if _needs_scaling(law_of(m))}
+    return path, procedure, apps, scales
+
+
+def _needs_scaling(law) -> bool:
+    from ..data import scaling
+
+    return scaling.needs_similarity(law)
+
+
+def _identify(apps, options: StudyOptions, executor: Executor, stages: Stages) -> dict[str, list[AppRecord]]:
+    """Per-application fits and band-grid refits of every model (one driver, chunks over
+    the executor); laws with shared parameters get them from a joint fit first."""
+    laws = {n: _with_shared_values(prepared_law(n), apps, options) for n in options.models}
     tasks = [(laws, part, tuple(options.alphas), options.fit_options)
              for part in chunks(apps, options.chunk_size)]
     with stages.stage("identification", total=len(tasks)) as advance:
@@ -350,46 +380,64 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
     for part in parts:
         for rec in part:
             by_model[rec.model].append(rec)
-    with stages.stage("stability"):
-        studies = {n: _analyse(n, by_model[n], options, s) for n in options.models}
-        for n, ms in studies.items():
-            ms.source = sources[n]
+    return by_model
+
+
+def _with_shared_values(law, apps, options: StudyOptions):
+    """A law whose shared parameters are held at their joint estimate over the procedure
+    (the per-application fits and refits then treat them as constants)."""
+    if not law.shared:
+        return law
+    from ..identify.fit import fit_procedure
+
+    fits = fit_procedure(apps, law, options=options.fit_options)
+    values = {}
+    for name in law.shared:
+        found = [f.params[name] for f in fits if f.status == "ok" and np.isfinite(f.params.get(name, np.nan))]
+        if not found:
+            from ..errors import UserError
+
+            raise UserError(f"shared parameter {name!r} of law {law.name!r}: no application gives an estimate",
+                            source=law.source or None)
+        values[name] = float(found[0])
+    return replace(law, fixed=tuple(law.fixed) + tuple(law.shared), shared=(),
+                   defaults={**law.defaults, **values})
+
+
+def _require_usable(studies: dict, path) -> None:
+    from ..errors import UserError
+
     for n, ms in studies.items():
         if not np.isfinite(ms.nominal).any():
             reasons = sorted({r.reason for r in ms.records})[:3]
-            from ..errors import UserError
-
             raise UserError(f"{n}: no usable application out of {len(ms.records)} "
                             f"({'; '.join(reasons) or 'no applications'})", source=str(path))
-    with stages.stage("statistics"):
-        summaries = {}
-        for n, ms in studies.items():
-            ms.summary = _summarise(ms, options)
-            summaries[n] = ms.summary
-    if options.mc > 0:
-        for k, (n, ms) in enumerate(studies.items()):
-            ms.summary["monte_carlo"] = _monte_carlo(ms, options, executor, k, stages)
-    ids = np.array([int(a.id) for a in apps], dtype=np.int64)
+
+
+def _mean_cof(apps, by_model: dict) -> np.ndarray:
+    """Mean smoothed COF per application (the first model that has it)."""
     mean_cof = np.full(len(apps), np.nan)
     for i, recs in enumerate(zip(*by_model.values())):
         for rec in recs:
             if rec.coulomb.get("mu_mean") is not None:
                 mean_cof[i] = rec.coulomb["mu_mean"]
                 break
-    with stages.stage("bias example"):
-        example = _example(apps, studies, options)
-    comparison = _comparison(summaries)
-    info = procedure.info()
-    summary = {
+    return mean_cof
+
+
+def _summary(summaries, path, synthetic, procedure, apps, scales, models, options, executor, stages) -> dict:
+    """The summary.json dict."""
+    first = next(iter(scales.values()), None)
+    return {
         "results": summaries,
         "headline": _headline(summaries),
-        "comparison": comparison,
+        "comparison": _comparison(summaries),
         "data": {"path": str(path), "name": path.name, "sha256": procedure.sha256,
-                 "synthetic": data is None,
+                 "synthetic": synthetic,
                  "n_applications": len(apps),
                  "n_failed_upstream": int(sum(getattr(a, "status", "ok") != "ok" for a in apps)),
-                 "info": info},
-        "scaling": scaling_info,
+                 "info": procedure.info()},
+        "scaling": first,
         "provenance": {
             "models": {n: {"files": [str(Path(f).name) for f in m.spec.files], "sha256": m.spec.hash}
                        for n, m in models.items()},
@@ -404,23 +452,34 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
             "timings": stages.timings,
         },
     }
-    return StudyResult(summary, studies, mean_cof, example, ids)
 
 
-def _scaling(procedure, model_name: str, backend: str) -> dict:
-    """Tribometer -> model scale factor s = r_ref_model / P_ref (modelgen.data.scaling)."""
+def _scaling(apps, model, backend: str) -> dict:
+    """Tribometer -> model scale factor s = q_model / q_ref of the law's matched quantity
+    (the law's ``[similarity]``, the mechanics' ``[operating_point]``; :mod:`modelgen.data.scaling`)."""
     from ..data import scaling
 
-    r_ref = reference_power(model_name, backend)
-    p_ref = scaling.reference_power(procedure)
-    s = scaling.scale_factor(r_ref, p_ref)
-    return {"s": s, "r_ref_model": r_ref, "p_ref_tribometer_w": p_ref,
-            "description": f"the model's friction power |r| = s·|F_n v| with s = r_ref_model / P_ref = "
-                           f"{r_ref:.4g} / {p_ref:.4g} W = {s:.4g} (r_ref_model = |F_n0 v_belt| of "
-                           f"{model_name} at its defaults, P_ref = median over applications of the mean "
-                           f"tribometer friction power); alpha/s, s·beta, s·gamma, epsilon/s, delta and T0 "
-                           f"unchanged."}
+    law = law_of(model)
+    sim = scaling.require_similarity(law)
+    point = scaling.operating_point(model, backend)
+    quantity = scaling.matched_quantity(law)
+    q_ref = scaling.reference_value([scaling.application_quantity(a, law, quantity) for a in apps])
+    s = scaling.scale_factor(point["q"], q_ref)
+    mapped = ", ".join(_mapped(name, e) for name, e in sim["exponents"].items()
+                       if name in {str(p) for p in law.params})
+    return {"s": s, "r_ref_model": point["q"], "p_ref_tribometer_w": q_ref, "model": model.name,
+            "quantity": sim["text"], "operating_point": point["inputs"],
+            "description": f"the law's matched quantity {sim['text']} in the model is s times its tribometer "
+                           f"value, s = q_model / q_ref = {point['q']:.4g} / {q_ref:.4g} = {s:.4g} (q_model at "
+                           f"the steady state of {model.name} at its defaults, q_ref = median over applications "
+                           f"of the mean measured value); parameters in model units: {mapped}."}
 
+
+def _mapped(name: str, exponents: dict) -> str:
+    e = exponents["quantity"]
+    if e == 0:
+        return f"{name} unchanged"
+    return f"{name}·s^{e:g}"
 
 
 def _example(apps, studies: dict[str, ModelStudy], opts: StudyOptions) -> dict:
