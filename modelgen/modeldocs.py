@@ -312,6 +312,8 @@ def paper_comparison(model) -> list[dict]:
     rows = []
 
     mu = E["mu_0"] if "mu_0" in E else P.get("mu")
+    if mu is None:  # the paper's eq. (4) has a coefficient that is a parameter or a state
+        return []
     K11p, K22p, K12p = k1 + k / (2 * m), k2 + k / (2 * m), -k / (2 * m)
     K_paper = sp.Matrix([[K11p, K12p, 1], [K12p, K22p, 0], [0, -mu * k2, 1]])
     K_ours = sym.K[:3, :3]

@@ -8,7 +8,8 @@ import pytest
 
 from modelgen.cli import main
 from modelgen.data import open_procedure, read_truth, synth, synthesize
-from modelgen.data.scaling import reference_power, scale_factor, steady_state, to_model_units
+from modelgen.data.scaling import reference_power, scale_factor, to_model_units
+from modelgen.data.synth import steady_state
 
 COULOMB_CRITICAL_MU = 0.39
 
@@ -138,8 +139,11 @@ def test_steady_state_at_model_operating_point_straddles_critical(full):
     assert 0.38 < np.median(mu_ref) < 0.42
     assert 0.2 < np.mean(mu_ref < COULOMB_CRITICAL_MU) < 0.8
     # mapped to model units the steady state at r_ref is the same number
+    import modelgen
+
     s = scale_factor(7.53, p_ref)
-    mu_model, _ = steady_state(to_model_units(full.params, s), 7.53)
+    law = modelgen.load_model("hoffmann_ostermeyer").law
+    mu_model, _ = steady_state(to_model_units(full.params, s, law), 7.53)
     np.testing.assert_allclose(mu_model, mu_ref, rtol=1e-12)
 
 
@@ -158,6 +162,6 @@ def test_nominal_stability_probability_both_models(full):
     assert 7.3 < r_ref < 7.8
     power = np.abs(full.truth["normal_force"] * full.truth["velocity"]).mean(axis=1)
     s = scale_factor(r_ref, reference_power(power))
-    p_oster = np.mean(ev.max_real(to_model_units(full.params, s)) < 0)
+    p_oster = np.mean(ev.max_real(to_model_units(full.params, s, model.law)) < 0)
     assert 0.2 < p_coulomb < 0.8
     assert 0.2 < p_oster < 0.8

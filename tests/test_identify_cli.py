@@ -28,7 +28,8 @@ def test_fit_writes_one_row_per_application(data_file, tmp_path):
     for r in rows:
         assert r["status"] in ("ok", "non-identifiable")
         assert {"alpha", "beta", "gamma", "delta", "epsilon", "T0", "mu_mean", "condition_number",
-                "reason", "mu_bias_min", "T_bias_max"} <= set(r)
+                "reason", "strategy", "mu_bias_min", "T_p_bias_max", "se_alpha"} <= set(r)
+        assert r["strategy"] == "equation-error"
         if r["status"] == "ok":
             assert float(r["alpha"]) > 0 and 50 < float(r["T0"]) < 200
             assert float(r["mu_bias_min"]) < 0 < float(r["mu_bias_max"])

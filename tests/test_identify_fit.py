@@ -58,8 +58,10 @@ def test_recovers_true_parameters_without_model_error(clean):
     for f in fits:
         assert f.status in ("ok", "non-identifiable")
         if f.status == "ok":
-            assert np.isfinite(f.mu_band).all() and f.mu_band[0] < 0 < f.mu_band[1]
-            assert f.T_band[0] < 0 < f.T_band[1]
+            assert f.strategy == "equation-error" and list(f.bands) == ["mu", "T_p"]
+            assert np.isfinite(f.bands["mu"]).all() and f.bands["mu"][0] < 0 < f.bands["mu"][1]
+            assert f.bands["T_p"][0] < 0 < f.bands["T_p"][1]
+            assert f.covariance["names"] == list(NAMES) and np.all(np.diag(f.covariance["matrix"]) > 0)
             assert f.diagnostics["rmse_sim_mu"] < 0.01
         else:
             assert "not" in f.reason and any(np.isnan(v) for v in f.params.values())
@@ -82,7 +84,7 @@ def test_model_error_inflates_friction_parameters_only(prepared):
     median = np.nanmedian(np.abs(relative_errors(fits, proc)), axis=0)
     assert np.all(median[3:] <= 0.05)               # thermal law untouched: measured ~0.01-0.02
     assert np.all(median[:3] <= 0.3)                # measured ~0.05-0.1 (patch process in mu)
-    bands = np.array([f.mu_band for f in fits if f.status == "ok"])
+    bands = np.array([f.bands["mu"] for f in fits if f.status == "ok"])
     assert np.median(bands[:, 1] - bands[:, 0]) > 0.004
 
 
@@ -149,7 +151,7 @@ def test_coulomb_uses_the_smoothed_coefficient(coulomb):
     assert c["mu_min"] < c["mu_mean"] < c["mu_max"]
     # the smoothed extremes are inside the raw ones (sensor noise removed)
     assert app.mu.min() < c["mu_min"] and c["mu_max"] < app.mu.max()
-    np.testing.assert_allclose(fit.mu_band, (c["mu_min"] - c["mu_mean"], c["mu_max"] - c["mu_mean"]))
+    np.testing.assert_allclose(fit.bands["mu"], (c["mu_min"] - c["mu_mean"], c["mu_max"] - c["mu_mean"]))
     np.testing.assert_allclose(fit.refit([[0.01, 0.0], [-0.02, 3.0]])[:, 0], c["mu_mean"] + np.array([0.01, -0.02]))
 
 
@@ -177,7 +179,8 @@ def test_fits_pickle_and_map_over_an_executor(prepared, law):
     back = pickle.loads(pickle.dumps(seq[0]))
     assert isinstance(back, ApplicationFit)
     np.testing.assert_array_equal(back.refit(back.corners()), seq[0].refit(seq[0].corners()))
-    assert set(back.trace) == {"time", "mu", "mu_sim", "T", "T_sim"} and back.trace["time"].size == 500
+    assert set(back.trace) == {"time", "measured", "simulated"} and back.trace["time"].size == 500
+    assert set(back.trace["measured"]) == set(back.trace["simulated"]) == {"mu", "T_p"}
 
 
 def test_exact_discretisation_matches_fine_rk4(law):

@@ -139,7 +139,7 @@ def test_name_clash_between_law_and_mechanics(files):
 
 
 def test_unknown_model_name_and_missing_path():
-    with pytest.raises(UserError, match="shipped models: hoffmann_coulomb, hoffmann_ostermeyer"):
+    with pytest.raises(UserError, match="shipped models: .*hoffmann_coulomb, hoffmann_ostermeyer"):
         modelgen.load_model("hoffman_coulomb")
     with pytest.raises(UserError, match="not found"):
         modelgen.load_model(Path("/nonexistent/model.toml"))

@@ -16,28 +16,33 @@ import click
               help="Map documented column names to the file's, e.g. mu=COF,temperature=T_disc.")
 @click.option("--jobs", type=int, default=1, show_default=True,
               help="Worker processes (1: in this process; 0: one per CPU).")
-@click.option("--refine", is_flag=True, help="Refine each fit by output error (simulate and match).")
+@click.option("--refine", is_flag=True, help="Refine each fit by output error (simulate and match, casadi).")
+@click.option("--strategy", type=click.Choice(["auto", "equation-error", "algebraic", "output-error"]),
+              default="auto", show_default=True, help="Identification strategy (auto: from the law and the data).")
+@click.option("--discover", is_flag=True,
+              help="Also run full-library sparse regression per application; writes OUT/discovery.csv.")
+@click.option("--discover-degree", type=int, default=3, show_default=True,
+              help="Total degree of the discovery library (3: 20 terms for two states and one input feature).")
 @click.option("--alpha-mu", type=float, default=None, help="TVR weight for the COF, s^2.")
 @click.option("--alpha-T", "alpha_T", type=float, default=None, help="TVR weight for the temperature, s^2.")
-def command(data, model, out, columns, jobs, refine, alpha_mu, alpha_T):
+def command(data, model, out, columns, jobs, refine, strategy, discover, discover_degree, alpha_mu, alpha_T):
     """Fit the friction law of MODEL to each application; write OUT/parameters.csv.
 
-    One row per application: the law parameters (tribometer units), the smoothed COF
-    mean/min/max, the bias bands, diagnostics, a status (ok, non-identifiable, failed)
-    and the reason. Applications the reader rejected are kept with their reason.
+    One row per application: the strategy, the law parameters (tribometer units) and
+    their standard errors, the smoothed COF mean/min/max, the bias bands, diagnostics, a
+    status (ok, non-identifiable, failed) and the reason. Applications the reader rejected
+    are kept with their reason.
     """
-    import csv
     import os
     from pathlib import Path
 
-    from ..atomic import atomic_path
     from ..data import default_procedure, open_procedure, parse_column_mapping
     from ..errors import UserError
     from ..identify.fit import FitOptions, fit_procedure, parameter_rows, prepare
     from ..model import load_model
 
     law = load_model(model).symbolic.friction_law
-    options = {"refine": refine}
+    options = {"refine": refine, "strategy": strategy}
     if alpha_mu is not None:
         options["alpha_mu"] = alpha_mu
     if alpha_T is not None:
@@ -57,20 +62,39 @@ def command(data, model, out, columns, jobs, refine, alpha_mu, alpha_T):
 
         with ProcessExecutor(workers) as executor:
             fits = fit_procedure(procedure, prepared, executor=executor, options=FitOptions(**options))
-    rows = parameter_rows(fits)
     out_dir = Path(out)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UserError(f"cannot create output directory: {exc.strerror}", source=str(out_dir)) from None
     target = out_dir / "parameters.csv"
-    fields = list(rows[0]) if rows else ["application", "law", "status", "reason"]
+    _write_csv(target, parameter_rows(fits), ["application", "law", "status", "strategy", "reason"])
+    counts = {s: sum(f.status == s for f in fits) for s in ("ok", "non-identifiable", "failed")}
+    used = sorted({f.strategy for f in fits if f.strategy})
+    click.echo(f"fitted {law.name} to {len(fits)} applications by {', '.join(used) or 'no strategy'} "
+               f"({counts['ok']} ok, {counts['non-identifiable']} non-identifiable, {counts['failed']} failed)"
+               f" -> {target}")
+    if discover:
+        from ..identify.discovery import discover_procedure, discovery_rows
+
+        if discover_degree < 1:
+            raise UserError(f"--discover-degree must be >= 1, got {discover_degree}")
+        found = discover_procedure(procedure, law, degree=discover_degree)
+        rows = discovery_rows(found)
+        _write_csv(out_dir / "discovery.csv", rows, ["application", "status"])
+        agree = sum(1 for r in rows if r.get("matches_law") is True)
+        click.echo(f"discovery: {agree} of {len(rows)} applications recover the law's terms -> "
+                   f"{out_dir / 'discovery.csv'}")
+
+
+def _write_csv(target, rows, default_fields):
+    import csv
+
+    from ..atomic import atomic_path
+
+    fields = list(rows[0]) if rows else default_fields
     with atomic_path(target) as tmp, open(tmp, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=fields)
         writer.writeheader()
         for row in rows:
             writer.writerow({k: (f"{v:.10g}" if isinstance(v, float) else v) for k, v in row.items()})
-    counts = {s: sum(f.status == s for f in fits) for s in ("ok", "non-identifiable", "failed")}
-    click.echo(f"fitted {law.name} to {len(fits)} applications "
-               f"({counts['ok']} ok, {counts['non-identifiable']} non-identifiable, {counts['failed']} failed)"
-               f" -> {target}")

@@ -292,6 +292,13 @@ def generate(n_applications=461, seed=0, duration=50.0, rate=100.0, model_error_
     return Procedure(time, params, sched, truth, measured, model_error_on)
 
 
+def steady_state(params: dict, power) -> tuple:
+    """Steady state (mu, T_p) of the generator's Ostermeyer law at |r| = ``power`` (same units as params)."""
+    power = np.abs(np.asarray(power, dtype=float))
+    T = params["T0"] + params["epsilon"] * power
+    return params["gamma"] * T / (params["beta"] + power), T
+
+
 def truth_path(path: Path) -> Path:
     """Where the ground truth of a synthetic procedure file lives: ``<stem>.truth.parquet``."""
     path = Path(path)

@@ -10,9 +10,9 @@ Two libraries, one interface (:class:`Library`):
   equations for the physical parameters (Ostermeyer: ``mu' = -alpha*beta*mu - alpha*r*mu +
   alpha*gamma*T_p`` and ``T_p' = delta*T0 - delta*T_p + delta*epsilon*r`` give
   ``alpha = -c[mu*r]``, ``beta = c[mu]/c[mu*r]``, ...).
-* :func:`polynomial` — every monomial of total degree <= ``degree`` in the states and the
-  friction power ``r = F_n*v_r`` (path 2 of the paper's Fig. 2: discovery without expert
-  knowledge).
+* :func:`polynomial` — every monomial of total degree <= ``degree`` in the states and
+  input features such as the friction power ``r = F_n*v_r`` (path 2 of the paper's Fig. 2:
+  discovery without expert knowledge); :mod:`.discovery` builds it from a law.
 
 A monomial is stored as an exponent vector over ``variables`` (states first, then
 inputs), so a library is a small picklable object of strings and integers; sympy is only
@@ -258,13 +258,15 @@ def known_structure(law) -> Library:
     )
 
 
-def polynomial(states=("mu", "T_p"), power: str = "r", degree: int = 2) -> Library:
-    """Full polynomial library: every monomial of degree <= ``degree`` in states and ``power``.
+def polynomial(states, power="r", degree: int = 2) -> Library:
+    """Full polynomial library: every monomial of degree <= ``degree`` in states and features.
 
-    ``power`` names the friction power ``r = F_n*v_r`` (W in tribometer units), which the
-    caller supplies as a value column. One identical term set per state rate.
+    ``states``: the law's state names; ``power``: one input-feature name or a tuple of them
+    (e.g. the friction power ``r = F_n*v_r``), which the caller supplies as value columns.
+    One identical term set per state rate.
     """
-    variables = tuple(states) + (power,)
+    features = (power,) if isinstance(power, str) else tuple(power)
+    variables = tuple(states) + features
     exps = [e for d in range(degree + 1)
             for e in sorted(itertools.product(range(d + 1), repeat=len(variables)), reverse=True)
             if sum(e) == d]

@@ -172,10 +172,7 @@ def build_figures(result) -> list[FigureItem]:
 
 def _units(ms) -> dict:
     """Units of the band outputs of a model (for the bias figure axes)."""
-    from .. import registry
-
-    law = registry.model(ms.name).symbolic.friction_law
-    return {k: law.units.get(k, "") for k in ms.summary.get("bands", []) if law.units.get(k, "") not in ("", "-")}
+    return {k: u for k, u in ms.output_units.items() if u not in ("", "-")}
 
 
 def failures(result) -> list[dict]:

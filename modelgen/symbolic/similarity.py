@@ -44,11 +44,11 @@ def _mismatch(law, mapping: dict, expected_rate_factor: dict, rng: random.Random
     pairs = [("the coefficient", law.coefficient, sp.Integer(1))]
     pairs += [(f"the rate of {z.name!r}", rate, expected_rate_factor[z.name])
               for z, rate in zip(law.states, list(law.rates))]
-    symbols = sorted({*pos.values(), *(s for f in expected_rate_factor.values() for s in f.free_symbols)},
-                     key=lambda x: x.name)
     for label, expr, factor in pairs:
         original = expr.xreplace(pos)
         scaled = original.xreplace(mapping)
+        symbols = sorted(scaled.free_symbols | original.free_symbols | sp.sympify(factor).free_symbols,
+                         key=lambda x: x.name)
         for _ in range(3):
             point = {sym: sp.Float(rng.uniform(0.5, 2.0), 30) for sym in symbols}
             a = complex(sp.N(scaled.xreplace(point), 25))

@@ -537,10 +537,6 @@ def _similarity(file: _File, law: LawSpec) -> Similarity | None:
             raise file.fail(where, "expected a table such as { quantity = -1, time = -1 } ({} for unchanged)")
         file.unknown_keys(entry, set(SIMILARITY_DIMENSIONS), where)
         exponents[pname] = {dim: file.number(entry.get(dim, 0.0), f"{where}.{dim}") for dim in SIMILARITY_DIMENSIONS}
-    missing = [p for p in law.parameters if p not in exponents]
-    if missing:
-        raise file.fail("similarity.exponents", f"parameter {missing[0]!r} has no exponents (every parameter must "
-                                                "be declared; write {} for one that does not change)")
     for state in law.states:
         exponents.setdefault(state.name, {dim: 0.0 for dim in SIMILARITY_DIMENSIONS})
     return Similarity(tree, text, exponents)
@@ -618,6 +614,7 @@ def read_model(path: Path) -> ModelSpec:
     mechanics = read_mechanics(mech_path)
     law = read_law(law_path)
     _check_composition(file, mechanics, law)
+    _check_similarity_complete(law)
 
     parameters = dict(mechanics.parameters)
     parameters.update(law.parameters)
@@ -661,6 +658,18 @@ def _check_composition(file: _File, mechanics: MechanicsSpec, law: LawSpec) -> N
             if name in mech_names or (name in mechanics.contact):
                 raise law_file.fail(f"{kind}s.{name}" if kind != "definition" else f"definitions.{name}",
                                     f"{kind} {name!r} clashes with a name of mechanics {mechanics.name!r}")
+
+
+def _check_similarity_complete(law: LawSpec) -> None:
+    """Every law parameter must have its similarity exponents (checked after the
+    composition, so a name clash is reported first)."""
+    if law.similarity is None:
+        return
+    missing = [p for p in law.parameters if p not in law.similarity.exponents]
+    if missing:
+        raise _File(law.path, law.document).fail(
+            "similarity.exponents", f"parameter {missing[0]!r} has no exponents (every parameter must be declared; "
+                                    "write {} for one that does not change)")
 
 
 def spec_hash(files) -> str:

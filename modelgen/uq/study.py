@@ -80,6 +80,17 @@ class ModelStudy:
     params_model: dict
     summary: dict = field(default_factory=dict)
     source: str = ""
+    bands: tuple = ()                 # the law's band outputs, in order
+    law_states: int | None = None     # number of friction-law states
+    output_units: dict = field(default_factory=dict)  # band output -> unit
+
+    def band_names(self) -> tuple:
+        if self.bands:
+            return tuple(self.bands)
+        return tuple(next((r.bands for r in self.records if r.bands), {}))
+
+    def n_law_states(self) -> int:
+        return self.law_states if self.law_states is not None else max(self.grid.dim - 1, 0)
 
 
 @dataclass
@@ -166,7 +177,8 @@ def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s: float |
         params_model[k][~np.isfinite(nominal)] = np.nan
     units = {k: model.parameter_info[k].unit for k in names if k in model.parameter_info}
     return ModelStudy(name, label_of(model), law.name, names, units, records, grid, values,
-                      nominal, lower, upper, params_model)
+                      nominal, lower, upper, params_model, bands=tuple(law.bands), law_states=len(law.states),
+                      output_units={k: law.units.get(k, "") for k in law.bands})
 
 
 def _summarise(ms: ModelStudy, opts: StudyOptions) -> dict:
@@ -182,7 +194,7 @@ def _summarise(ms: ModelStudy, opts: StudyOptions) -> dict:
         n_boot=opts.n_boot, seed=opts.seed, level=opts.ci_level)
     meta = boot.pop("_meta")
     band = {}
-    for output in law_of(registry.model(ms.name)).bands:
+    for output in ms.band_names():
         widths = [r.bands[output][1] - r.bands[output][0] for r, v in zip(ms.records, valid)
                   if v and output in r.bands]
         band[f"{output}_width_mean"] = float(np.mean(widths)) if widths else float("nan")
@@ -199,8 +211,8 @@ def _summarise(ms: ModelStudy, opts: StudyOptions) -> dict:
     return {
         "label": ms.label,
         "friction_law": ms.law,
-        "friction_law_states": len(law_of(registry.model(ms.name)).states),
-        "bands": list(law_of(registry.model(ms.name)).bands),
+        "friction_law_states": ms.n_law_states(),
+        "bands": list(ms.band_names()),
         "strategies": strategies,
         "p_stable": {"nominal": cdf.p_stable(ms.nominal), "min": cdf.p_stable(ms.upper),
                      "max": cdf.p_stable(ms.lower),
