@@ -1,8 +1,12 @@
 """Discovery of a law's structure from data: the paper's data-driven path (eq. 21).
 
 Per application, every state's TVR derivative is regressed on a *full* polynomial library
-by sparse regression (:class:`~.sparse.SparseRegression`, threshold chosen by eq. (21) on
-contiguous hold-out blocks). The library is built from the law's states and its input
+by sparse regression: best subsets of up to four terms scored by the hold-out error of
+eq. (21) on contiguous blocks (:class:`~.sparse.SubsetRegression`; the smallest support
+within 5 % of the best score wins). Thresholded ridge (:class:`~.sparse.SparseRegression`)
+can be passed instead; on full degree-3 libraries of slowly varying states its start,
+the full least-squares solution, is dominated by near-collinear columns and it returns an
+empty or spurious support. The library is built from the law's states and its input
 features: the law's definitions that use only inputs (e.g. the friction power
 ``r = F_n*v_r``; absolute values dropped under the sliding assumption), or the inputs
 themselves when the law defines none. Every monomial of total degree <= ``degree`` is a
@@ -25,7 +29,7 @@ import sympy as sp
 
 from . import library as _library
 from .base import FitOptions, Signals, prepare
-from .sparse import SparseRegression
+from .sparse import SparseRegression, SubsetRegression
 
 __all__ = ["Discovery", "discover", "discover_procedure", "discovery_rows", "features_of"]
 
@@ -109,7 +113,7 @@ class Discovery:
 
 
 def discover(app, law, degree: int = 3, options=None, signals: Signals | None = None,
-             regression: SparseRegression | None = None) -> Discovery:
+             regression: SparseRegression | SubsetRegression | None = None) -> Discovery:
     """Full-library sparse regression of every state rate of one application."""
     prepared = prepare(law)
     symbolic = prepared.law
@@ -135,7 +139,7 @@ def discover(app, law, degree: int = 3, options=None, signals: Signals | None = 
                                                   dtype=np.float64), (signals.n,))
     lib = _library.polynomial(states=prepared.states, power=tuple(names), degree=degree)
     expected = _expected_support(symbolic, prepared, names, exprs)
-    reg = regression or SparseRegression()
+    reg = regression or SubsetRegression()
     result = Discovery(int(app.id), "ok", n_candidates=lib.rates[0].size)
     for j, state in enumerate(prepared.states):
         Theta = lib.evaluate(values, j)

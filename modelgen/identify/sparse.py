@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["SparseRegression"]
+__all__ = ["SparseRegression", "SubsetRegression"]
 
 
 def _solve(G: np.ndarray, h: np.ndarray, active: np.ndarray, ridge: float) -> np.ndarray:
@@ -80,7 +80,7 @@ class SparseRegression:
         self.n_thresholds = n_thresholds
         self.max_iter = max_iter
 
-    def fit(self, Theta, y) -> "SparseRegression":
+    def fit(self, Theta, y) -> SparseRegression:
         """Fit ``Theta`` (n, k) to ``y`` (n,) or (n, m); each target column separately."""
         Theta = np.asarray(Theta, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
@@ -153,3 +153,72 @@ class SparseRegression:
     def predict(self, Theta) -> np.ndarray:
         """``Theta`` (n, k) -> predictions (n,) or (n, m)."""
         return np.asarray(Theta, dtype=np.float64) @ np.asarray(self.coef_).T
+
+
+class SubsetRegression:
+    """Best-subset sparse regression for discovery with full libraries (fit/predict).
+
+    For every support of up to ``max_terms`` candidate terms the least-squares fit is
+    scored by the first term of eq. (21) — the relative hold-out error on ``n_blocks``
+    contiguous blocks — from Gram matrices, batched over all supports of one size. The
+    chosen support is the smallest whose score is within ``tolerance`` (relative) of the
+    best score of any size: an extra term must pay for itself on held-out data. Unlike
+    thresholding (:class:`SparseRegression`) this does not start from the full
+    least-squares solution, which for a high-degree library of slowly varying states is
+    dominated by near-collinear columns.
+
+    Learned attributes as :class:`SparseRegression`: ``coef_`` (k,), ``support_``,
+    ``score_`` (the chosen support's hold-out error), ``scores_`` (best score per size,
+    index 0 = size 1), ``condition_number_`` (of the normalised columns of the support).
+    """
+
+    def __init__(self, max_terms: int = 4, n_blocks: int = 5, tolerance: float = 0.05):
+        self.max_terms = max_terms
+        self.n_blocks = n_blocks
+        self.tolerance = tolerance
+
+    def fit(self, Theta, y) -> SubsetRegression:
+        import itertools
+
+        Theta = np.asarray(Theta, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        n, k = Theta.shape
+        col = np.sqrt(np.mean(Theta**2, axis=0))
+        col = np.where(col > 0, col, 1.0)
+        X = Theta / col
+        ys = float(np.sqrt(np.mean(y**2))) or 1.0
+        yn = y / ys
+        edges = np.linspace(0, n, self.n_blocks + 1).astype(int)
+        parts = [(X[a:b].T @ X[a:b], X[a:b].T @ yn[a:b], float(yn[a:b] @ yn[a:b]))
+                 for a, b in zip(edges[:-1], edges[1:])]
+        G, h = X.T @ X, X.T @ yn
+        best = []
+        for size in range(1, min(self.max_terms, k) + 1):
+            S = np.array(list(itertools.combinations(range(k), size)))
+            err = np.zeros(len(S))
+            for Gi, hi, yyi in parts:
+                A = (G - Gi)[S[:, :, None], S[:, None, :]] + 1e-12 * np.eye(size)
+                xi = np.linalg.solve(A, (h - hi)[S][..., None])[..., 0]
+                held = yyi - 2.0 * np.einsum("si,si->s", xi, hi[S]) \
+                    + np.einsum("si,sij,sj->s", xi, Gi[S[:, :, None], S[:, None, :]], xi)
+                err += np.maximum(held, 0.0) / yyi if yyi > 0 else 0.0
+            err /= len(parts)
+            j = int(np.nanargmin(err))
+            best.append((float(err[j]), S[j]))
+        scores = np.array([b[0] for b in best])
+        floor = np.min(scores)
+        pick = int(np.flatnonzero(scores <= floor * (1.0 + self.tolerance) + 1e-15)[0])
+        support = best[pick][1]
+        xi = np.zeros(k)
+        Gs = G[np.ix_(support, support)]
+        xi[support] = np.linalg.solve(Gs, h[support])
+        self.coef_ = xi * ys / col
+        self.support_ = self.coef_ != 0
+        self.score_ = best[pick][0]
+        self.scores_ = scores
+        evals = np.linalg.eigvalsh(Gs)
+        self.condition_number_ = float(np.sqrt(evals[-1] / evals[0])) if evals[0] > 0 else float("inf")
+        return self
+
+    def predict(self, Theta) -> np.ndarray:
+        return np.asarray(Theta, dtype=np.float64) @ self.coef_
