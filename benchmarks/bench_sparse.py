@@ -36,7 +36,7 @@ def data():
     mu, T = simulator(law).simulate(TRUE, [0.3, 60.0], np.array([Fn, r / Fn]), dt, backend="numpy")
     mus, dmu = smooth(mu, dt, 1e-5, tol=1e-6)
     Ts, dT = smooth(T, dt, 1e-5, tol=1e-6)
-    lib = polynomial(("mu", "T_p"), degree=2)
+    lib = polynomial(("mu", "T_p"), "r", degree=2)
     return lib.term_names(0), lib.evaluate({"mu": mus, "T_p": Ts, "r": r}, 0), np.column_stack([dmu, dT])
 
 

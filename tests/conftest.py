@@ -4,6 +4,9 @@
   reads what an earlier run or the user's own cache left behind, and the suite never
   writes into the user's cache. Subprocesses started by tests inherit it.
 * Property-based tests are derandomised on CI (reproducible runs).
+* Every per-application fit the suite makes in this process is recorded
+  (:data:`FITS`), so ``test_zz_fit_invariants.py`` can check them all (no ``ok`` fit with
+  a NaN parameter).
 """
 
 import os
@@ -14,6 +17,26 @@ from hypothesis import settings
 settings.register_profile("ci", derandomize=True, print_blob=True)
 if os.environ.get("CI"):
     settings.load_profile("ci")
+
+
+#: (law, status, params, fixed parameters) of every fit result made by the suite in-process
+FITS: list = []
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _record_fits():
+    from modelgen.identify import base
+
+    original = base.Estimator.result
+
+    def result(self):
+        fit = original(self)
+        FITS.append((fit.law, fit.status, dict(fit.params), tuple(self.law.fixed)))
+        return fit
+
+    base.Estimator.result = result
+    yield
+    base.Estimator.result = original
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -55,13 +55,13 @@ def test_numeric_round_trip_and_pickle(law):
 
 
 def test_polynomial_library_sizes():
-    assert L.polynomial(("mu", "T_p"), degree=2).rates[0].size == 10
-    assert L.polynomial(("mu", "T_p"), degree=3).rates[0].size == 20
-    assert L.polynomial(("mu", "T_p"), degree=2).term_names(0)[0] == "1"
+    assert L.polynomial(("mu", "T_p"), "r", degree=2).rates[0].size == 10
+    assert L.polynomial(("mu", "T_p"), "r", degree=3).rates[0].size == 20
+    assert L.polynomial(("mu", "T_p"), "r", degree=2).term_names(0)[0] == "1"
 
 
 def test_shift_expansion_is_exact():
-    lib = L.polynomial(("mu", "T_p"), degree=3)
+    lib = L.polynomial(("mu", "T_p"), "r", degree=3)
     rng = np.random.default_rng(0)
     vals = {"mu": rng.uniform(0.3, 0.5, 50), "T_p": rng.uniform(80, 120, 50), "r": rng.uniform(200, 900, 50)}
     d = np.array([[0.013, -2.5], [-0.02, 4.0]])

@@ -29,7 +29,7 @@ def test_recovers_exact_ostermeyer_support_with_tvr_derivatives(noise_free, degr
     dt, r, mu, T = noise_free
     mus, dmu = smooth(mu, dt, 1e-5, tol=1e-6)
     Ts, dT = smooth(T, dt, 1e-5, tol=1e-6)
-    lib = polynomial(("mu", "T_p"), degree=degree)
+    lib = polynomial(("mu", "T_p"), "r", degree=degree)
     Theta = lib.evaluate({"mu": mus, "T_p": Ts, "r": r}, 0)
     model = SparseRegression().fit(Theta, np.column_stack([dmu, dT]))
     names = lib.term_names(0)

@@ -258,7 +258,7 @@ def known_structure(law) -> Library:
     )
 
 
-def polynomial(states, power="r", degree: int = 2) -> Library:
+def polynomial(states, power, degree: int = 2) -> Library:
     """Full polynomial library: every monomial of degree <= ``degree`` in states and features.
 
     ``states``: the law's state names; ``power``: one input-feature name or a tuple of them

@@ -1,0 +1,38 @@
+"""Invariants over every fit the test suite made (this module runs last: file order).
+
+No application is ``ok`` with a NaN parameter, whatever the strategy or law. When this
+module runs alone, it first fits every shipped law to a small procedure that excites it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from conftest import FITS
+from lawdata import law_procedure
+from modelgen import registry
+from modelgen.identify.fit import fit_application, prepare
+from modelgen.model import shipped_models
+
+
+def _fit_every_shipped_law():
+    for name in shipped_models():
+        law = prepare(registry.model(name).law)
+        kind, speeds = ("steps", (0.5, 1.0, 2.0)) if law.states and law.inputs == ("v_r",) else ("stop", (3.0, 6.0))
+        apps, _ = law_procedure(name, kind, n_apps=2, seed=5, duration=8.0, speeds=speeds)
+        for app in apps:
+            fit_application(app, law)
+
+
+def test_no_ok_fit_has_a_nan_parameter():
+    if len({law for law, *_ in FITS}) < 3:
+        _fit_every_shipped_law()
+    assert FITS, "no fit recorded"
+    bad = [(law, params) for law, status, params, _ in FITS
+           if status == "ok" and not all(math.isfinite(v) for v in params.values())]
+    assert not bad, bad[:5]
+    # and the statuses are the documented ones
+    assert {status for _, status, _, _ in FITS} <= {"ok", "non-identifiable", "failed"}
+    assert np.mean([status == "ok" for _, status, _, _ in FITS]) > 0.5
