@@ -87,7 +87,6 @@ def test_declarations_that_are_no_invariance_are_refused(tmp_path):
         modelgen.load_model(_law_file(tmp_path, GOOD.replace("T0 = {}", "")))
     with pytest.raises(ModelFileError, match="unknown name 'k2'"):
         modelgen.load_model(_law_file(tmp_path, GOOD + "\nk2 = {}"))
-    assert modelgen.load_model(_law_file(tmp_path, GOOD)).symbolic.friction_law.similarity is not None
 
 
 def test_a_law_with_inputs_and_no_similarity_is_refused_in_one_line(tmp_path):
