@@ -48,8 +48,8 @@ def main():
         a_best = min(ours, key=ours.get)
         theirs = {g: rmse(iterative_velocity(f, dt, 5, g)[1], truth) for g in (1e-3, 3e-3, 1e-2, 3e-2, 1e-1)}
         g_best = min(theirs, key=theirs.get)
-        t_ours, w = timed(lambda: differentiate(f, dt, a_best), max(args.repeat, 5))
-        t_theirs, (_, w_pnd) = timed(lambda: iterative_velocity(f, dt, 5, g_best), args.repeat)
+        t_ours, w = timed(lambda f=f, a=a_best: differentiate(f, dt, a), max(args.repeat, 5))
+        t_theirs, (_, w_pnd) = timed(lambda f=f, g=g_best: iterative_velocity(f, dt, 5, g), args.repeat)
         speed = t_theirs / t_ours
         ratio = rmse(w, truth) / rmse(w_pnd, truth)
         ok &= speed >= 200 and ratio <= 1.5

@@ -146,8 +146,54 @@ def _display_namespace(model):
     return ns, vel
 
 
-def _context(model) -> dict:
+def _equilibrium_values(sym, eq) -> list[dict]:
+    """The steady state and the contact quantities there, at the defaults."""
+    import sympy as sp
+
+    rows = [{"name": latex_name(f"{k}_0"), "value": _fmt(float(v[0]), 8)} for k, v in eq.items()]
+    for name, expr in sym.contact.items():
+        value = float(sp.N(expr.subs(sym.at_equilibrium()).subs(sym.parameter_defaults)
+                           .subs({s: float(eq[str(s)[:-2]][0]) for s in sym.equilibrium_symbols})))
+        rows.append({"name": latex_name(f"{name}_0"), "value": _fmt(value, 8)})
+    return rows
+
+
+def _eigen_rows(lam) -> list[dict]:
     import numpy as np
+
+    rows = []
+    for value in lam:
+        omega = abs(value)
+        rows.append({"value": f"{value.real:.5f} {'+' if value.imag >= 0 else '-'} {abs(value.imag):.5f}i",
+                     "real": f"{value.real:.5f}", "freq": f"{abs(value.imag) / (2 * np.pi):.5f}",
+                     "zeta": f"{-value.real / omega:.5f}" if omega > 0 else "–"})
+    return rows
+
+
+def _steady_state_rows(sym):
+    """(polynomial LaTeX or None, closed-form chain rows, validity rows) of the steady state."""
+    import sympy as sp
+
+    polynomial, chain = None, [{"lhs": latex_name(str(s)), "rhs": tex(v)} for s, v in sym.equilibrium_chain]
+    validity = [{"expr": tex(expr), "reason": reason} for reason, expr in sym.validity]
+    if sym.equilibrium_polynomial is None:
+        return polynomial, chain, validity
+    u, coeffs = sym.equilibrium_polynomial
+    n = len(coeffs) - 1
+    terms = " + ".join(f"a_{{{n - i}}} {latex_name(str(u))}^{{{n - i}}}" if n - i > 1 else
+                       (f"a_{{1}} {latex_name(str(u))}" if n - i == 1 else "a_{0}") for i in range(n + 1))
+    lines = [terms + " = 0"] + [f"a_{{{n - i}}} = {tex(c)}" for i, c in enumerate(coeffs)]
+    polynomial = r"\begin{aligned}" + r" \\ ".join(f"& {line}" for line in lines) + r"\end{aligned}"
+    root, discriminant = _root_in_coefficients(sym, u, coeffs)
+    if root:
+        chain[0]["rhs"] = root
+    for row, (_, expr) in zip(validity, sym.validity):
+        if discriminant is not None and sp.cancel(expr / discriminant).is_positive:
+            row["expr"] = r"a_{1}^{2} - 4 a_{2} a_{0}"
+    return polynomial, chain, validity
+
+
+def _context(model) -> dict:
     import sympy as sp
 
     from .symbolic import expressions
@@ -171,34 +217,10 @@ def _context(model) -> dict:
     ev = model.evaluator("reference")
     eq = ev.equilibrium()
     lam = ev.eigenvalues()[0]
-    eq_values = [{"name": latex_name(f"{k}_0"), "value": _fmt(float(v[0]), 8)} for k, v in eq.items()]
-    for name, expr in sym.contact.items():
-        value = float(sp.N(expr.subs(sym.at_equilibrium()).subs(sym.parameter_defaults)
-                           .subs({s: float(eq[str(s)[:-2]][0]) for s in sym.equilibrium_symbols})))
-        eq_values.append({"name": latex_name(f"{name}_0"), "value": _fmt(value, 8)})
-    eigen = []
-    for value in lam:
-        omega = abs(value)
-        eigen.append({"value": f"{value.real:.5f} {'+' if value.imag >= 0 else '-'} {abs(value.imag):.5f}i",
-                      "real": f"{value.real:.5f}", "freq": f"{abs(value.imag) / (2 * np.pi):.5f}",
-                      "zeta": f"{-value.real / omega:.5f}" if omega > 0 else "–"})
+    eq_values = _equilibrium_values(sym, eq)
+    eigen = _eigen_rows(lam)
     max_re = float(lam.real.max())
-
-    polynomial, chain = None, [{"lhs": latex_name(str(s)), "rhs": tex(v)} for s, v in sym.equilibrium_chain]
-    validity = [{"expr": tex(expr), "reason": reason} for reason, expr in sym.validity]
-    if sym.equilibrium_polynomial is not None:
-        u, coeffs = sym.equilibrium_polynomial
-        n = len(coeffs) - 1
-        terms = " + ".join(f"a_{{{n - i}}} {latex_name(str(u))}^{{{n - i}}}" if n - i > 1 else
-                           (f"a_{{1}} {latex_name(str(u))}" if n - i == 1 else "a_{0}") for i in range(n + 1))
-        lines = [terms + " = 0"] + [f"a_{{{n - i}}} = {tex(c)}" for i, c in enumerate(coeffs)]
-        polynomial = r"\begin{aligned}" + r" \\ ".join(f"& {line}" for line in lines) + r"\end{aligned}"
-        root, discriminant = _root_in_coefficients(sym, u, coeffs)
-        if root:
-            chain[0]["rhs"] = root
-        for row, (reason, expr) in zip(validity, sym.validity):
-            if discriminant is not None and sp.cancel(expr / discriminant).is_positive:
-                row["expr"] = r"a_{1}^{2} - 4 a_{2} a_{0}"
+    polynomial, chain, validity = _steady_state_rows(sym)
 
     def mad_row(i):
         X = sym.mad_coords[i]
@@ -230,8 +252,7 @@ def _context(model) -> dict:
                        for p in spec.parameters.values()],
         "definitions": definitions, "contact": contact, "motion": motion,
         "coefficient_placeholder": latex_name(mech.coefficient), "coefficient": _coefficient_text(model),
-        "eliminated": ", ".join(f"${latex_name(str(a))} = {tex(sp.solve(sym.equations['residuals'], list(sym.algebraic), dict=True)[0][a])}$"
-                                for a in sym.algebraic) or "none",
+        "eliminated": _eliminated(sym),
         "y_vector": tex(sp.Matrix(sym.states)), "rhs": tex(sym.rhs),
         "equilibrium_notes": [n.rstrip(".") for n in sym.equilibrium_notes],
         "assumptions": assumptions or "none declared",
@@ -288,6 +309,16 @@ def cell(text: str) -> str:
 # --------------------------------------------------------------------------- paper comparison
 
 
+def _eliminated(sym) -> str:
+    """The algebraic coordinates solved from their residuals, as LaTeX."""
+    import sympy as sp
+
+    if not sym.algebraic:
+        return "none"
+    solved = sp.solve(sym.equations["residuals"], list(sym.algebraic), dict=True)[0]
+    return ", ".join(f"${latex_name(str(a))} = {tex(solved[a])}$" for a in sym.algebraic)
+
+
 def paper_comparison(model) -> list[dict]:
     """Rows comparing the derivation with the paper's eqs. (4), (6)-(17).
 
@@ -327,8 +358,9 @@ def paper_comparison(model) -> list[dict]:
         "why": ("the spring at 45° contributes $k\\cos^2 45° = k/2$ to the stiffness; a stiffness does not scale "
                 "with the mass, so the paper's $k/(2m)$ is $k/2$ for its $m = 1$ kg. The printed damping vector "
                 "has $x_2$ where $\\dot x_2$ belongs (typo). The friction row $F_r - \\mu k_2 x_2 = 0$ is the "
-                "paper's third row" + ("; with the Ostermeyer law it gains the column $-k_2 x_{2,0} = F_{n,0}$ "
-                                       "for $\\mu$ (the coupling $\\partial f_x/\\partial\\mu$)" if "mu_0" in E else ""))
+                "paper's third row" + (
+                    "; with the Ostermeyer law it gains the column $-k_2 x_{2,0} = F_{n,0}$ "
+                    "for $\\mu$ (the coupling $\\partial f_x/\\partial\\mu$)" if "mu_0" in E else ""))
         if mech_ok else "the MAD matrices of the mechanics differ from eq. (4)",
     })
     law_names = {"alpha", "beta", "gamma", "delta", "epsilon", "T0"}

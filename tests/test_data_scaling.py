@@ -80,9 +80,9 @@ GOOD = ("alpha = { quantity = -1, time = -1 }\nbeta = { quantity = 1 }\ngamma = 
 
 def test_declarations_that_are_no_invariance_are_refused(tmp_path):
     with pytest.raises(ModelFileError, match="'quantity' exponents do not leave the law invariant"):
-        modelgen.load_model(_law_file(tmp_path, GOOD.replace("beta = { quantity = 1 }", "beta = {}"))).symbolic
+        _ = modelgen.load_model(_law_file(tmp_path, GOOD.replace("beta = { quantity = 1 }", "beta = {}"))).symbolic
     with pytest.raises(ModelFileError, match="'time' exponents"):
-        modelgen.load_model(_law_file(tmp_path, GOOD.replace("delta = { time = -1 }", "delta = {}"))).symbolic
+        _ = modelgen.load_model(_law_file(tmp_path, GOOD.replace("delta = { time = -1 }", "delta = {}"))).symbolic
     with pytest.raises(ModelFileError, match="parameter 'T0' has no exponents"):
         modelgen.load_model(_law_file(tmp_path, GOOD.replace("T0 = {}", "")))
     with pytest.raises(ModelFileError, match="unknown name 'k2'"):

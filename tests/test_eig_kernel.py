@@ -30,7 +30,8 @@ def matching_error(lam, ref):
 
 
 @settings(max_examples=40, deadline=None)
-@given(n=st.integers(1, 10), seed=st.integers(0, 2**32 - 1), scale=st.sampled_from([1e-300, 1e-150, 1e-6, 1.0, 1e6, 1e150, 1e300]))
+@given(n=st.integers(1, 10), seed=st.integers(0, 2**32 - 1),
+       scale=st.sampled_from([1e-300, 1e-150, 1e-6, 1.0, 1e6, 1e150, 1e300]))
 def test_random_matrices_match_lapack(kernel, n, seed, scale):
     rng = np.random.default_rng(seed)
     a = scale * rng.standard_normal((200, n, n))
@@ -95,7 +96,8 @@ def test_paired_max_real_equals_single(kernel, count, n):
 
 
 @settings(max_examples=40, deadline=None)
-@given(n=st.integers(1, 10), seed=st.integers(0, 2**32 - 1), scale=st.sampled_from([1e-300, 1e-150, 1e-6, 1.0, 1e6, 1e150, 1e300]))
+@given(n=st.integers(1, 10), seed=st.integers(0, 2**32 - 1),
+       scale=st.sampled_from([1e-300, 1e-150, 1e-6, 1.0, 1e6, 1e150, 1e300]))
 def test_paired_max_real_random_matrices(kernel, n, seed, scale):
     rng = np.random.default_rng(seed)
     a = scale * rng.standard_normal((201, n, n))

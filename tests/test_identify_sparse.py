@@ -61,6 +61,7 @@ def test_penalty_weight_of_eq21_trades_terms_for_fit():
     rng = np.random.default_rng(1)
     X = rng.standard_normal((2000, 5))
     y = X[:, 0] + 0.1 * X[:, 1] + 0.01 * X[:, 2] + 1e-4 * rng.standard_normal(2000)
-    counts = [np.count_nonzero(SparseRegression(epsilon=eps).fit(X, y).support_) for eps in (1e-9, 1e-5, 1e-3, 0.1, 1.0)]
+    counts = [np.count_nonzero(SparseRegression(epsilon=eps).fit(X, y).support_)
+              for eps in (1e-9, 1e-5, 1e-3, 0.1, 1.0)]
     # dropping x2 costs ~1e-4 of relative error, x1 ~1e-2, x0 ~1: the penalty decides
     assert counts == [3, 3, 2, 1, 0]

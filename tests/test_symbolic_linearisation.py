@@ -57,9 +57,9 @@ def test_mad_matrices_coulomb_equal_paper_eq_4(coulomb):
 def finite_pencil_eigenvalues(M, D, K):
     """Finite eigenvalues of det(l^2 M + l D + K) = 0 by the companion linearisation."""
     n = M.shape[0]
-    I, Z = np.eye(n), np.zeros((n, n))
-    A = np.block([[Z, I], [-K, -D]])
-    B = np.block([[I, Z], [Z, M]])
+    eye, Z = np.eye(n), np.zeros((n, n))
+    A = np.block([[Z, eye], [-K, -D]])
+    B = np.block([[eye, Z], [Z, M]])
     values = scipy.linalg.eig(A, B, right=False)
     return np.sort_complex(values[np.isfinite(values)])
 

@@ -448,7 +448,8 @@ def default_procedure() -> Path:
     """The built-in synthetic procedure (461 applications, seed 0), generated once.
 
     Lives in ``paths.cache_dir()/data/``, named by a hash of the generator's own source
-    code and arguments, so an edited generator never serves a stale procedure. :func:`synthesize` writes to temporary names and moves the files into
+    code and arguments, so an edited generator never serves a stale procedure.
+    :func:`synthesize` writes to temporary names and moves the files into
     place (the ground truth first), so a concurrent or interrupted run never sees a
     half-written file.
     """

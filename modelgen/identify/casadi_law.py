@@ -35,46 +35,39 @@ _UNARY = {
 }
 
 
+def _fold(args, op):
+    out = args[0]
+    for a in args[1:]:
+        out = op(out, a)
+    return out
+
+
+def _power(expr, base, exponent):
+    if expr.exp == sp.Rational(1, 2):
+        return ca.sqrt(base)
+    if expr.exp.is_Integer and int(expr.exp) == -1:
+        return 1.0 / base
+    return base ** exponent
+
+
 def to_casadi(expr, symbols: dict):
     """casadi expression of a sympy ``expr``; ``symbols`` maps sympy Symbol -> casadi symbol."""
     if expr in symbols:
         return symbols[expr]
-    if expr.is_Number:
-        return float(expr)
-    if expr.is_NumberSymbol:
+    if expr.is_Number or expr.is_NumberSymbol:
         return float(expr)
     args = [to_casadi(a, symbols) for a in expr.args]
     if expr.is_Add:
-        out = args[0]
-        for a in args[1:]:
-            out = out + a
-        return out
+        return _fold(args, lambda a, b: a + b)
     if expr.is_Mul:
-        out = args[0]
-        for a in args[1:]:
-            out = out * a
-        return out
+        return _fold(args, lambda a, b: a * b)
     if expr.is_Pow:
-        base, exponent = args
-        if expr.exp == sp.Rational(1, 2):
-            return ca.sqrt(base)
-        if expr.exp.is_Integer and int(expr.exp) == -1:
-            return 1.0 / base
-        return base ** exponent
-    func = expr.func
-    if func in _UNARY:
-        return _UNARY[func](args[0])
-    if func is sp.Max:
-        out = args[0]
-        for a in args[1:]:
-            out = ca.fmax(out, a)
-        return out
-    if func is sp.Min:
-        out = args[0]
-        for a in args[1:]:
-            out = ca.fmin(out, a)
-        return out
-    raise NotImplementedError(f"no casadi counterpart for {func.__name__} in {expr}")
+        return _power(expr, *args)
+    if expr.func in _UNARY:
+        return _UNARY[expr.func](args[0])
+    if expr.func in (sp.Max, sp.Min):
+        return _fold(args, ca.fmax if expr.func is sp.Max else ca.fmin)
+    raise NotImplementedError(f"no casadi counterpart for {expr.func.__name__} in {expr}")
 
 
 class CasadiLaw:

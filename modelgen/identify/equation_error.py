@@ -203,7 +203,8 @@ class EquationError(Estimator):
         degenerate = [i for i, p in enumerate(names) if any(k in flagged[j] for j, k in deps[p])]
         flat = [i for i, p in enumerate(names)
                 if i not in degenerate and any(j in unexplained for j, _ in deps[p])]
-        vague = [i for i in range(len(names)) if i not in degenerate and i not in flat and not rel[i] <= opts.max_rel_se]
+        vague = [i for i in range(len(names))
+                 if i not in degenerate and i not in flat and not rel[i] <= opts.max_rel_se]
         parts = []
         if degenerate:
             groups = [f"{lib.states[j]}' terms {', '.join(lib.term_names(j)[k] for k in sorted(t))}"

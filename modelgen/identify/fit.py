@@ -96,7 +96,8 @@ def estimate(app, law, options=None, signals: Signals | None = None) -> Estimato
     strategy = choose_strategy(prepared, opts)
     signals = signals if signals is not None else Signals(app)
     est = STRATEGIES[strategy](prepared, opts).fit(app, signals)
-    if strategy == "equation-error" and opts.refine and est.status_ != "failed" and getattr(app, "status", "ok") == "ok":
+    usable = getattr(app, "status", "ok") == "ok"
+    if strategy == "equation-error" and opts.refine and est.status_ != "failed" and usable:
         est = _refined(app, prepared, opts, signals, est)
     _require_finite(est)
     return est

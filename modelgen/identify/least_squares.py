@@ -65,7 +65,8 @@ class Transform:
         for n, sign in zip(self.names, self.signs):
             v = float(values[n])
             if sign:
-                v = np.log(abs(v)) if np.isfinite(v) and v * sign > 0 else np.log(abs(self.base[self.index[self.names.index(n)]]))
+                fallback = self.base[self.index[self.names.index(n)]]
+                v = np.log(abs(v)) if np.isfinite(v) and v * sign > 0 else np.log(abs(fallback))
             out.append(v)
         return np.clip(np.array(out, dtype=np.float64), self.lower, self.upper)
 

@@ -112,7 +112,7 @@ def _records(fits, ests, thetas, parts, shared_idx, local_idx, law):
     k = len(shared_idx)
     S = np.zeros((k, k))
     rr, m = 0.0, 0
-    for i, (r, J) in parts.items():
+    for r, J in parts.values():
         Js = J[:, shared_idx]
         others = [c for c in range(J.shape[1]) if c not in shared_idx]
         Jl = J[:, others]

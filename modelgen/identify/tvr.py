@@ -162,7 +162,8 @@ def smooth(
     change = np.inf
     converged = False
     it = 0
-    for it in range(1, max_iter + 1):
+    while it < max_iter:
+        it += 1
         z = _second_difference(u, dt) * dt * dt  # unit-stencil second difference
         q = 1.0 / np.sqrt(z * z / dt**4 + eps)
         u = solveh_banded(_system(q, n, stencil), g, lower=True, check_finite=False)

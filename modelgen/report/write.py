@@ -55,42 +55,45 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def application_rows(result) -> tuple[list[str], list[dict]]:
-    """Columns and rows of applications.csv: one row per model and application.
-
-    Law parameters are in tribometer units (as identified) with the model-unit value in
-    ``<name>_model`` for laws that are rescaled; max Re in 1/s.
-    """
+def _columns(result) -> tuple[list[str], list[str]]:
+    """Band columns and parameter columns (with ``<name>_model`` for rescaled laws)."""
     param_cols: list[str] = []
     band_cols: list[str] = []
     for ms in result.models.values():
         rescaled = "similarity" in ms.summary
         for output in ms.summary.get("bands", []):
-            for end in ("lo", "hi"):
-                if f"band_{output}_{end}" not in band_cols:
-                    band_cols.append(f"band_{output}_{end}")
+            band_cols += [c for c in (f"band_{output}_lo", f"band_{output}_hi") if c not in band_cols]
         for k in ms.parameter_names:
-            if k not in param_cols:
-                param_cols.append(k)
-            if rescaled and f"{k}_model" not in param_cols:
-                param_cols.append(f"{k}_model")
-    rows = []
-    for ms in result.models.values():
-        rescaled = "similarity" in ms.summary
-        for i, rec in enumerate(ms.records):
-            row = {"model": ms.name, "application": rec.application, "status": rec.status,
-                   "strategy": rec.strategy, "reason": rec.reason}
-            row.update({k: rec.coulomb.get(k) for k in ("mu_mean", "mu_min", "mu_max")})
-            for output, (lo, hi) in rec.bands.items():
-                row[f"band_{output}_lo"], row[f"band_{output}_hi"] = lo, hi
-            for k in ms.parameter_names:
-                row[k] = rec.params.get(k)
-                if rescaled:
-                    row[f"{k}_model"] = ms.params_model[k][i]
-            nominal = ms.nominal[i]
-            row["max_re_nominal"], row["max_re_min"], row["max_re_max"] = nominal, ms.lower[i], ms.upper[i]
-            row["stable_nominal"] = bool(nominal < 0) if np.isfinite(nominal) else None
-            rows.append(row)
+            param_cols += [c for c in (k, f"{k}_model" if rescaled else None) if c and c not in param_cols]
+    return band_cols, param_cols
+
+
+def _row(ms, i: int, rec) -> dict:
+    row = {"model": ms.name, "application": rec.application, "status": rec.status,
+           "strategy": rec.strategy, "reason": rec.reason}
+    row.update({k: rec.coulomb.get(k) for k in ("mu_mean", "mu_min", "mu_max")})
+    for output, (lo, hi) in rec.bands.items():
+        row[f"band_{output}_lo"], row[f"band_{output}_hi"] = lo, hi
+    rescaled = "similarity" in ms.summary
+    for k in ms.parameter_names:
+        row[k] = rec.params.get(k)
+        if rescaled:
+            row[f"{k}_model"] = ms.params_model[k][i]
+    nominal = ms.nominal[i]
+    row["max_re_nominal"], row["max_re_min"], row["max_re_max"] = nominal, ms.lower[i], ms.upper[i]
+    row["stable_nominal"] = bool(nominal < 0) if np.isfinite(nominal) else None
+    return row
+
+
+def application_rows(result) -> tuple[list[str], list[dict]]:
+    """Columns and rows of applications.csv: one row per model and application.
+
+    Law parameters are in tribometer units (as identified) with the model-unit value in
+    ``<name>_model`` for laws that are rescaled (their ``[similarity]``); bands per band
+    output ``band_<output>_lo/hi``; max Re in 1/s.
+    """
+    band_cols, param_cols = _columns(result)
+    rows = [_row(ms, i, rec) for ms in result.models.values() for i, rec in enumerate(ms.records)]
     return _BASE_COLUMNS + band_cols + param_cols + _TAIL_COLUMNS, rows
 
 

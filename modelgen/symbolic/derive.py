@@ -245,8 +245,8 @@ def derive(spec: ModelSpec) -> SymbolicModel:
         expr = expr.subs({sym: contact[name] for name, sym in zip(law.inputs, inputs)})
         conditions.append((cond.reason, _tidy(expr.subs(at_rest).subs(to_eq))))
 
-    solution, chain, notes, extra, polynomial = _solve_equilibrium(equations, list(mad), defaults, conditions, to_eq, spec, coords,
-                                                 _contact_coords(contact, coords, velocities))
+    solution, chain, notes, extra, polynomial = _solve_equilibrium(
+        equations, list(mad), defaults, conditions, to_eq, spec, coords, _contact_coords(contact, coords, velocities))
     residual = sp.Matrix(equations).subs(to_eq)
     if solution is not None:
         chain = [(to_eq[u], _tidy(value.subs(to_eq))) for u, value in chain]
@@ -384,35 +384,13 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
     solution as ordered steps ``(unknown, expr in params and earlier unknowns)``.
     """
     notes: list[str] = []
-    order: list[tuple] = []  # (unknown, expression in unknowns still remaining)
-    remaining = list(unknowns)
-    pending = [sp.numer(sp.together(e)) for e in equations]
-    pending = [e for e in pending if e != 0]
-    while True:
-        pick = _linear_pick(pending, remaining, avoid)
-        if pick is None:
-            break
-        index, unknown, value = pick
-        order.append((unknown, value))
-        remaining.remove(unknown)
-        pending = [sp.numer(sp.together(e.subs(unknown, value))) for k, e in enumerate(pending) if k != index]
-        pending = [e for e in pending if _tidy(e) != 0]
+    order, remaining, pending = _eliminate_linear(equations, unknowns, avoid)
     roots: list = [None]
+    owners: list = []
     if not remaining and not pending:
         notes.append("every unknown follows by eliminating linear equations: the steady state is unique")
     if remaining or pending:
-        roots = []
-        if len(remaining) == 1 and len(pending) == 1:
-            u = remaining[0]
-            poly = _polynomial(pending[0], u)
-            if poly is not None and poly.degree() >= 1:
-                factors = [f for f, _ in sp.factor_list(poly.as_expr(), u)[1] if f.has(u)]
-                degrees = [sp.Poly(f, u).degree() for f in factors]
-                if factors and max(degrees) <= 2:
-                    roots = [(u, root) for f in factors for root in sp.solve(f, u)]
-                    owners = [f for f in factors for _ in sp.solve(f, u)]
-                    notes.append(f"the steady state reduces to a polynomial of degree {max(degrees)} in "
-                                 f"{to_eq.get(u, u)}; the other unknowns follow from it")
+        roots, owners = _polynomial_roots(remaining, pending, to_eq, notes)
     if not roots:
         notes.append("no closed form: the steady state is found by Newton iteration on the residual")
         return None, None, notes, [], None
@@ -435,6 +413,48 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
         u = roots[index][0]
         polynomial = (to_eq[u], [_tidy(c.subs(to_eq)) for c in sp.Poly(owners[index], u).all_coeffs()])
     return chosen, chains[index], notes, extra, polynomial
+
+
+def _eliminate_linear(equations, unknowns, avoid):
+    """Eliminate unknowns that appear linearly, one by one.
+
+    Returns ``(order, remaining, pending)``: the eliminated ``(unknown, expression in the
+    unknowns still remaining)`` in order, the unknowns left and the equations left.
+    """
+    order: list[tuple] = []
+    remaining = list(unknowns)
+    pending = [sp.numer(sp.together(e)) for e in equations]
+    pending = [e for e in pending if e != 0]
+    while True:
+        pick = _linear_pick(pending, remaining, avoid)
+        if pick is None:
+            break
+        index, unknown, value = pick
+        order.append((unknown, value))
+        remaining.remove(unknown)
+        pending = [sp.numer(sp.together(e.subs(unknown, value))) for k, e in enumerate(pending) if k != index]
+        pending = [e for e in pending if _tidy(e) != 0]
+    return order, remaining, pending
+
+
+def _polynomial_roots(remaining, pending, to_eq, notes):
+    """Roots ``(unknown, root)`` of the one polynomial of degree <= 2 left, and the factor
+    each root comes from; empty when none is left in that form."""
+    if not (len(remaining) == 1 and len(pending) == 1):
+        return [], []
+    u = remaining[0]
+    poly = _polynomial(pending[0], u)
+    if poly is None or poly.degree() < 1:
+        return [], []
+    factors = [f for f, _ in sp.factor_list(poly.as_expr(), u)[1] if f.has(u)]
+    degrees = [sp.Poly(f, u).degree() for f in factors]
+    if not factors or max(degrees) > 2:
+        return [], []
+    roots = [(u, root) for f in factors for root in sp.solve(f, u)]
+    owners = [f for f in factors for _ in sp.solve(f, u)]
+    notes.append(f"the steady state reduces to a polynomial of degree {max(degrees)} in "
+                 f"{to_eq.get(u, u)}; the other unknowns follow from it")
+    return roots, owners
 
 
 def _linear_pick(pending, remaining, avoid):
