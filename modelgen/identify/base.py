@@ -39,6 +39,10 @@ class FitOptions:
         ``[fit] strategy`` applies when this is "auto".
     oe_step: integration and comparison step of the output-error fit, s (the data are
         averaged over each step; 0: every sample).
+    oe_initial: initial values of the measured states in the output-error fit: "free"
+        (unknowns fitted with the parameters, started at the first averaged sample; the
+        default — the smoothed first sample carries the TVR end effect) or "measured"
+        (held at the TV-smoothed first sample).
     max_iter: Gauss–Newton iterations of the least-squares strategies.
     trace_points: samples kept in ``ApplicationFit.trace`` (0: no trace).
     tvr_tol: convergence tolerance of the TVR iterations.
@@ -53,7 +57,8 @@ class FitOptions:
     min_r2: float = 0.1
     refine: bool = False
     strategy: str = "auto"
-    oe_step: float = 0.05
+    oe_step: float = 0.1
+    oe_initial: str = "free"
     max_iter: int = 40
     trace_points: int = 500
     tvr_tol: float = 1e-3

@@ -95,12 +95,22 @@ def estimate(app, law, options=None, signals: Signals | None = None) -> Estimato
     opts = FitOptions.coerce(options)
     strategy = choose_strategy(prepared, opts)
     signals = signals if signals is not None else Signals(app)
-    est = STRATEGIES[strategy](prepared, opts).fit(app, signals)
+    if strategy == "output-error" and _equation_error_possible(prepared):
+        start = EquationError(prepared, opts).fit(app, signals).params_
+        est = OutputError(prepared, opts, start={k: v for k, v in start.items() if np.isfinite(v)})
+        est = est.fit(app, signals)
+    else:
+        est = STRATEGIES[strategy](prepared, opts).fit(app, signals)
     usable = getattr(app, "status", "ok") == "ok"
     if strategy == "equation-error" and opts.refine and est.status_ != "failed" and usable:
         est = _refined(app, prepared, opts, signals, est)
     _require_finite(est)
     return est
+
+
+def _equation_error_possible(law: PreparedLaw) -> bool:
+    """Every state measured and a known-structure library: equation error gives the start."""
+    return bool(law.states) and law.library is not None and set(law.measured_states) == set(law.states)
 
 
 def _require_finite(est: Estimator) -> None:

@@ -73,12 +73,14 @@ class Transform:
     def full(self, theta: np.ndarray, base=None) -> np.ndarray:
         """All law parameters (n_p,) from θ (k,): the free ones from θ, the rest from ``base``."""
         p = (self.base if base is None else base).copy()
-        p[self.index] = np.where(self.signs != 0, self.signs * np.exp(theta), theta)
+        with np.errstate(over="ignore"):
+            p[self.index] = np.where(self.signs != 0, self.signs * np.exp(theta), theta)
         return p
 
     def jacobian_factor(self, theta: np.ndarray) -> np.ndarray:
         """dp/dθ (k,) for the free parameters."""
-        return np.where(self.signs != 0, self.signs * np.exp(theta), 1.0)
+        with np.errstate(over="ignore"):
+            return np.where(self.signs != 0, self.signs * np.exp(theta), 1.0)
 
 
 class _LeastSquares(Estimator):
@@ -314,7 +316,10 @@ class OutputError(_LeastSquares):
         self.w_ = 1.0 / np.maximum(noise, 1e-12 * np.maximum(np.abs(self.y_).max(axis=1), 1.0))
         self.dt_ = signals.dt * stride
         free_states = tuple(s for s, mode in law.initial_state.items() if mode == "free")
-        self.casadi_ = compiled(law.law, law.measured_states, free_states)
+        measured_states = law.measured_states
+        if opts.oe_initial == "free":
+            free_states, measured_states = free_states + measured_states, ()
+        self.casadi_ = compiled(law.law, measured_states, free_states)
         self.xm_ = np.array([smoothed[s][0] for s in self.casadi_.measured_states])
         self._function = self.casadi_.residual_function(self.nodes_.size)
         self.n_free_states_ = len(self.casadi_.free_states)
@@ -344,7 +349,8 @@ class OutputError(_LeastSquares):
         r, J = self._function(p, z, self.xm_, self.u_, target, self.w_[:, None], self.dt_)
         r = np.asarray(r, dtype=np.float64).ravel()
         J = np.asarray(J, dtype=np.float64)
-        Jp = J[:, self.transform_.index] * self.transform_.jacobian_factor(theta[:k])
+        with np.errstate(invalid="ignore", over="ignore"):
+            Jp = J[:, self.transform_.index] * self.transform_.jacobian_factor(theta[:k])
         return r, np.hstack([Jp, J[:, self.casadi_.n_p:]])
 
     def _z0(self):
