@@ -3,10 +3,14 @@
 Per application, every state's TVR derivative is regressed on a *full* polynomial library
 by sparse regression: best subsets of up to four terms scored by the hold-out error of
 eq. (21) on contiguous blocks (:class:`~.sparse.SubsetRegression`; the smallest support
-within 5 % of the best score wins). Thresholded ridge (:class:`~.sparse.SparseRegression`)
-can be passed instead; on full degree-3 libraries of slowly varying states its start,
-the full least-squares solution, is dominated by near-collinear columns and it returns an
-empty or spurious support. The library is built from the law's states and its input
+within 10 % of the best score wins, of those the one of least total degree). The
+coefficient of friction is smoothed less than for the fit (TVR weight
+:data:`DISCOVERY_ALPHA_MU` = 0.001 s² instead of 0.003 s²): discovery compares many
+candidate shapes of its derivative, and stronger smoothing flattens the differences.
+Thresholded ridge (:class:`~.sparse.SparseRegression`) can be passed instead; on full
+degree-3 libraries of slowly varying states its start, the full least-squares solution, is
+dominated by near-collinear columns and it returns an empty or spurious support.
+The library is built from the law's states and its input
 features: the law's definitions that use only inputs (e.g. the friction power
 ``r = F_n*v_r``; absolute values dropped under the sliding assumption), or the inputs
 themselves when the law defines none. Every monomial of total degree <= ``degree`` is a
@@ -32,6 +36,9 @@ from .base import FitOptions, Signals, prepare
 from .sparse import SparseRegression, SubsetRegression
 
 __all__ = ["Discovery", "discover", "discover_procedure", "discovery_rows", "features_of"]
+
+#: TVR weight (s^2) of the coefficient column when no options are given
+DISCOVERY_ALPHA_MU = 0.001
 
 
 def features_of(law) -> tuple[list[str], list]:
@@ -117,7 +124,7 @@ def discover(app, law, degree: int = 3, options=None, signals: Signals | None = 
     """Full-library sparse regression of every state rate of one application."""
     prepared = prepare(law)
     symbolic = prepared.law
-    opts = FitOptions.coerce(options)
+    opts = FitOptions.coerce(options if options is not None else {"alpha_mu": DISCOVERY_ALPHA_MU})
     if getattr(app, "status", "ok") != "ok":
         return Discovery(int(app.id), "failed", getattr(app, "reason", "") or "failed in reading")
     missing = [s for s in prepared.states if s not in prepared.measured_states]
@@ -143,7 +150,10 @@ def discover(app, law, degree: int = 3, options=None, signals: Signals | None = 
     result = Discovery(int(app.id), "ok", n_candidates=lib.rates[0].size)
     for j, state in enumerate(prepared.states):
         Theta = lib.evaluate(values, j)
-        reg.fit(Theta, derivs[state])
+        if isinstance(reg, SubsetRegression):
+            reg.fit(Theta, derivs[state], complexity=[sum(e) for e in lib.rates[j].exponents])
+        else:
+            reg.fit(Theta, derivs[state])
         term_names = lib.term_names(j)
         found = [t for t, on in zip(term_names, reg.support_) if on]
         result.terms[state] = found

@@ -162,7 +162,11 @@ class SubsetRegression:
     scored by the first term of eq. (21) — the relative hold-out error on ``n_blocks``
     contiguous blocks — from Gram matrices, batched over all supports of one size. The
     chosen support is the smallest whose score is within ``tolerance`` (relative) of the
-    best score of any size: an extra term must pay for itself on held-out data. Unlike
+    best score of any size: an extra term must pay for itself on held-out data. Among the
+    supports of that size within the tolerance, the one of least total ``complexity``
+    (per-term weights passed to :meth:`fit`, e.g. the monomials' degrees) wins, then the
+    lower score: a high-degree monomial of a slowly varying state can mimic a lower one
+    within the noise, and the simpler explanation is preferred (Occam). Unlike
     thresholding (:class:`SparseRegression`) this does not start from the full
     least-squares solution, which for a high-degree library of slowly varying states is
     dominated by near-collinear columns.
@@ -172,12 +176,13 @@ class SubsetRegression:
     index 0 = size 1), ``condition_number_`` (of the normalised columns of the support).
     """
 
-    def __init__(self, max_terms: int = 4, n_blocks: int = 5, tolerance: float = 0.05):
+    def __init__(self, max_terms: int = 4, n_blocks: int = 5, tolerance: float = 0.1):
         self.max_terms = max_terms
         self.n_blocks = n_blocks
         self.tolerance = tolerance
 
-    def fit(self, Theta, y) -> SubsetRegression:
+    def fit(self, Theta, y, complexity=None) -> SubsetRegression:
+        """``Theta`` (n, k), ``y`` (n,); ``complexity`` (k,) per-term weights (default 0)."""
         import itertools
 
         Theta = np.asarray(Theta, dtype=np.float64)
@@ -192,6 +197,8 @@ class SubsetRegression:
         parts = [(X[a:b].T @ X[a:b], X[a:b].T @ yn[a:b], float(yn[a:b] @ yn[a:b]))
                  for a, b in zip(edges[:-1], edges[1:])]
         G, h = X.T @ X, X.T @ yn
+        weight = np.zeros(k) if complexity is None else np.asarray(complexity, dtype=np.float64)
+        candidates = []
         best = []
         for size in range(1, min(self.max_terms, k) + 1):
             S = np.array(list(itertools.combinations(range(k), size)))
@@ -205,10 +212,15 @@ class SubsetRegression:
             err /= len(parts)
             j = int(np.nanargmin(err))
             best.append((float(err[j]), S[j]))
+            candidates.append((S, err))
         scores = np.array([b[0] for b in best])
-        floor = np.min(scores)
-        pick = int(np.flatnonzero(scores <= floor * (1.0 + self.tolerance) + 1e-15)[0])
-        support = best[pick][1]
+        limit = np.min(scores) * (1.0 + self.tolerance) + 1e-15
+        pick = int(np.flatnonzero(scores <= limit)[0])
+        S, err = candidates[pick]
+        near = np.flatnonzero(err <= limit)
+        order = np.lexsort((err[near], weight[S[near]].sum(axis=1)))
+        support = S[near[order[0]]]
+        best[pick] = (float(err[near[order[0]]]), support)
         xi = np.zeros(k)
         Gs = G[np.ix_(support, support)]
         xi[support] = np.linalg.solve(Gs, h[support])
