@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import modelgen
+from modelgen import paths
 from modelgen.data import synth
 from modelgen.data.scaling import (application_quantity, operating_point, reference_power, reference_value,
                                    require_similarity, scale_factor, to_model_units, to_tribometer_units)
@@ -65,11 +66,11 @@ def test_reference_values_and_operating_point(law):
 
 
 def _law_file(tmp_path, exponents: str, quantity: str = "abs(r)"):
-    text = (modelgen.paths.models_dir() / "ostermeyer.toml").read_text()
+    text = (paths.models_dir() / "ostermeyer.toml").read_text()
     text = text[:text.index("[similarity]")] + f'[similarity]\nquantity = "{quantity}"\n\n' \
         f"[similarity.exponents]\n{exponents}\n"
     (tmp_path / "law.toml").write_text(text)
-    (tmp_path / "hoffmann.toml").write_text((modelgen.paths.models_dir() / "hoffmann.toml").read_text())
+    (tmp_path / "hoffmann.toml").write_text((paths.models_dir() / "hoffmann.toml").read_text())
     (tmp_path / "m.toml").write_text('[model]\nname = "m"\nmechanics = "hoffmann.toml"\nfriction = "law.toml"\n')
     return tmp_path / "m.toml"
 
@@ -90,9 +91,9 @@ def test_declarations_that_are_no_invariance_are_refused(tmp_path):
 
 
 def test_a_law_with_inputs_and_no_similarity_is_refused_in_one_line(tmp_path):
-    text = (modelgen.paths.models_dir() / "stribeck.toml").read_text()
+    text = (paths.models_dir() / "stribeck.toml").read_text()
     (tmp_path / "law.toml").write_text(text[:text.index("[similarity]")])
-    (tmp_path / "hoffmann.toml").write_text((modelgen.paths.models_dir() / "hoffmann.toml").read_text())
+    (tmp_path / "hoffmann.toml").write_text((paths.models_dir() / "hoffmann.toml").read_text())
     (tmp_path / "m.toml").write_text('[model]\nname = "m"\nmechanics = "hoffmann.toml"\nfriction = "law.toml"\n')
     law = modelgen.load_model(tmp_path / "m.toml").law
     with pytest.raises(UserError, match=r"law.toml: friction law 'stribeck' has inputs \(v_r\) but declares no "

@@ -145,3 +145,23 @@ def test_run_with_the_three_dof_mechanics(tmp_path):
         if row["model"] == "hoffmann3_coulomb" and row["status"] == "ok":
             assert float(row["max_re_nominal"]) == pytest.approx(
                 float(ev.max_real({"mu": float(row["mu"])})[0]), rel=1e-9, abs=1e-12)
+
+
+def test_steady_state_without_closed_form_uses_the_rootfinder(tmp_path):
+    """An unmeasured state whose steady state sympy cannot solve starts at casadi's root."""
+    import modelgen
+    from modelgen import paths
+    from modelgen.identify.casadi_law import CasadiLaw
+
+    text = (paths.models_dir() / "ratestate.toml").read_text()
+    text = text.replace('rate = "1 - v_r*theta/D_c"', 'rate = "1 - v_r*theta/D_c - 0.3*tanh(theta)"')
+    text = text[:text.index("[similarity]")]
+    (tmp_path / "law.toml").write_text(text)
+    (tmp_path / "hoffmann.toml").write_text((paths.models_dir() / "hoffmann.toml").read_text())
+    (tmp_path / "m.toml").write_text('[model]\nname = "m"\nmechanics = "hoffmann.toml"\nfriction = "law.toml"\n')
+    law = modelgen.load_model(tmp_path / "m.toml").law
+    casadi_law = CasadiLaw(law)
+    p = np.array([law.defaults[p.name] for p in law.params])
+    theta = casadi_law.initial_state(p, [], [], [1.5])[0]
+    assert 1 - 1.5 * theta / law.defaults["D_c"] - 0.3 * np.tanh(theta) == pytest.approx(0.0, abs=1e-12)
+    assert 0 < theta < law.defaults["D_c"] / 1.5

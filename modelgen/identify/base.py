@@ -113,6 +113,16 @@ class PreparedLaw:
         return tuple(s for s in self.states if s in self.outputs)
 
     @property
+    def coefficient_column(self) -> str:
+        """The measurement column the law's coefficient is compared with: ``[measured]
+        coefficient``, else the column of the coefficient's own symbol, else ``mu``."""
+        from modelgen.symbolic.spec import COEFFICIENT_KEY, DEFAULT_COEFFICIENT_COLUMN
+
+        if COEFFICIENT_KEY in self.measured:
+            return self.measured[COEFFICIENT_KEY]
+        return self.measured.get(self.coefficient, DEFAULT_COEFFICIENT_COLUMN)
+
+    @property
     def free(self) -> tuple[str, ...]:
         """Parameters fitted per application (neither fixed nor shared)."""
         return tuple(p for p in self.params if p not in self.fixed and p not in self.shared)
@@ -309,14 +319,7 @@ class Estimator:
 
     def coefficient_column(self) -> str:
         """The measurement column the law's coefficient is compared with."""
-        from modelgen.symbolic.spec import COEFFICIENT_KEY, DEFAULT_COEFFICIENT_COLUMN
-
-        law = self.law
-        if COEFFICIENT_KEY in law.measured:
-            return law.measured[COEFFICIENT_KEY]
-        if law.coefficient in law.measured:
-            return law.measured[law.coefficient]
-        return DEFAULT_COEFFICIENT_COLUMN
+        return self.law.coefficient_column
 
     def result(self) -> ApplicationFit:
         return ApplicationFit(self.signals_.id, self.law.name, self.status_, self.reason_, dict(self.params_),

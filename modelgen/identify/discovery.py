@@ -133,7 +133,7 @@ def discover(app, law, degree: int = 3, options=None, signals: Signals | None = 
                          + (f" ({', '.join(missing)} is not)" if missing else " (the law has no states)"))
     signals = signals or Signals(app)
     names, exprs = features_of(symbolic)
-    coefficient_column = _coefficient_column(prepared)
+    coefficient_column = prepared.coefficient_column
     values, derivs = {}, {}
     for state in prepared.states:
         column = prepared.column(state)
@@ -163,14 +163,6 @@ def discover(app, law, degree: int = 3, options=None, signals: Signals | None = 
         result.expected = dict(zip(prepared.states, (sorted(e) for e in expected)))
         result.matches_law = all(set(result.terms[s]) == set(result.expected[s]) for s in prepared.states)
     return result
-
-
-def _coefficient_column(prepared) -> str:
-    from modelgen.symbolic.spec import COEFFICIENT_KEY, DEFAULT_COEFFICIENT_COLUMN
-
-    if COEFFICIENT_KEY in prepared.measured:
-        return prepared.measured[COEFFICIENT_KEY]
-    return prepared.measured.get(prepared.coefficient, DEFAULT_COEFFICIENT_COLUMN)
 
 
 def discover_procedure(procedure, law, degree: int = 3, options=None) -> list[Discovery]:

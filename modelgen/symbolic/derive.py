@@ -24,6 +24,7 @@ import math
 from dataclasses import dataclass, field
 
 import sympy as sp
+from sympy.matrices.exceptions import NonInvertibleMatrixError
 
 from . import expressions
 from ..errors import ModelFileError
@@ -553,5 +554,5 @@ def _linear_guess(residual: sp.Matrix, unknowns) -> dict:
         if any(s.has(sp.nan, sp.zoo, sp.oo) for s in step):
             raise ValueError
         return {u: _tidy(s) for u, s in zip(unknowns, step)}
-    except (ValueError, ZeroDivisionError, sp.NonInvertibleMatrixError):
+    except (ValueError, ZeroDivisionError, NonInvertibleMatrixError):
         return zero
