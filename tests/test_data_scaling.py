@@ -79,11 +79,24 @@ GOOD = ("alpha = { quantity = -1, time = -1 }\nbeta = { quantity = 1 }\ngamma = 
         "delta = { time = -1 }\nepsilon = { quantity = -1 }\nT0 = {}")
 
 
-def test_declarations_that_are_no_invariance_are_refused(tmp_path):
-    with pytest.raises(ModelFileError, match="'quantity' exponents do not leave the law invariant"):
-        _ = modelgen.load_model(_law_file(tmp_path, GOOD.replace("beta = { quantity = 1 }", "beta = {}"))).symbolic
+def test_declarations_that_are_no_invariance_are_refused(tmp_path, law):
+    from dataclasses import replace
+
+    from modelgen.symbolic.similarity import check_similarity
+
+    def declared(**changes):
+        exps = {k: dict(v) for k, v in law.similarity["exponents"].items()}
+        for name, value in changes.items():
+            exps[name] = {"quantity": 0.0, "time": 0.0, **value}
+        return replace(law, similarity={**law.similarity, "exponents": exps})
+
+    check_similarity(law)                                    # the shipped declaration holds
+    with pytest.raises(ModelFileError, match="'quantity' exponents do not leave the law invariant when "
+                                             r"abs\(r\) is scaled through F_n: the rate of 'mu' changes"):
+        check_similarity(declared(beta={}))
     with pytest.raises(ModelFileError, match="'time' exponents"):
-        _ = modelgen.load_model(_law_file(tmp_path, GOOD.replace("delta = { time = -1 }", "delta = {}"))).symbolic
+        check_similarity(declared(delta={}))
+    # parse-level mistakes need no derivation
     with pytest.raises(ModelFileError, match="parameter 'T0' has no exponents"):
         modelgen.load_model(_law_file(tmp_path, GOOD.replace("T0 = {}", "")))
     with pytest.raises(ModelFileError, match="unknown name 'k2'"):
