@@ -37,8 +37,14 @@ def parse_alphas(text: str) -> tuple[float, ...]:
 @click.option("--bootstrap", "n_boot", type=int, default=2000, show_default=True, help="Bootstrap resamples.")
 @click.option("--backend", type=click.Choice(["auto", "c", "numpy", "reference"]), default="auto",
               show_default=True, help="Evaluator of the eigenvalues.")
+@click.option("--refine", is_flag=True,
+              help="Refine equation-error fits by output error (casadi) where that fits the data better.")
+@click.option("--fit-strategy", "fit_strategy", default="auto", show_default=True,
+              type=click.Choice(["auto", "equation-error", "algebraic", "output-error"]),
+              help="Identification strategy for every law (auto: from each law and the data).")
 @click.option("--quiet", is_flag=True, help="No progress output.")
-def command(data, columns, models, out_dir, seed, workers, scheduler, mc, alphas, n_boot, backend, quiet):
+def command(data, columns, models, out_dir, seed, workers, scheduler, mc, alphas, n_boot, backend, refine,
+            fit_strategy, quiet):
     """Probability of stability of the brake model per friction model, as a fuzzy number.
 
     Identifies each friction law per application, propagates the aleatory spread (empirical
@@ -59,8 +65,11 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, mc, alphas
         raise UserError(f"--mc must be >= 0, got {mc}")
     if n_boot < 1:
         raise UserError(f"--bootstrap must be >= 1, got {n_boot}")
+    fit_options = {"refine": True} if refine else {}
+    if fit_strategy != "auto":
+        fit_options["strategy"] = fit_strategy
     options = StudyOptions(models=names, alphas=parse_alphas(alphas), seed=seed, n_boot=n_boot,
-                           mc=mc, backend=backend)
+                           mc=mc, backend=backend, fit_options=fit_options or None)
     stages = Stages(quiet=quiet)
     with make_executor(workers=workers, scheduler=scheduler) as executor:
         result = run_study(data, parse_column_mapping(columns) or None, options, executor, stages)

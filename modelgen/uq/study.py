@@ -457,7 +457,8 @@ def _summary(summaries, path, synthetic, procedure, apps, scales, models, option
             "seed": int(options.seed),
             "options": {"alphas": [float(a) for a in fuzzy.check_alphas(options.alphas)],
                         "n_boot": options.n_boot, "ci_level": options.ci_level, "mc": options.mc,
-                        "chunk_size": options.chunk_size, "backend": options.backend},
+                        "chunk_size": options.chunk_size, "backend": options.backend,
+                        "fit": dict(options.fit_options or {})},
             "evaluators": {n: str(getattr(registry.evaluator(n, options.backend), "backend", options.backend))
                            for n in options.models},
             "executor": executor.describe(),
