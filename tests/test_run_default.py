@@ -22,8 +22,12 @@ def test_default_study_reproduces_the_central_finding(tmp_path):
         assert p["min"] <= p["nominal"] <= p["max"]
         assert r["n_applications"] + r["n_failed"] == 461
         assert r["n_applications"] >= 400
-        # 400+ applications carry about +-2 % of sampling uncertainty (binomial standard error)
-        assert 0.015 < r["bootstrap"]["nominal"]["std"] < 0.03
+        # 400+ applications carry at least the binomial standard error (~2 %); the procedure's
+        # serial correlation (patch memory, power blocks) widens the block-bootstrap one
+        b = r["bootstrap"]
+        binomial = (p["nominal"] * (1 - p["nominal"]) / r["n_applications"]) ** 0.5
+        assert b["method"] == "moving-block" and b["block_length"] >= 2
+        assert 1.1 * binomial < b["nominal"]["std"] < 0.1
         widths[name] = p["max"] - p["min"]
     # the paper's central finding: the Ostermeyer law's model-error band is much narrower
     assert widths["hoffmann_ostermeyer"] < 0.25 * widths["hoffmann_coulomb"]

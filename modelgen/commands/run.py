@@ -35,10 +35,13 @@ def parse_alphas(text: str) -> tuple[float, ...]:
               help="Monte Carlo samples per model from the fitted joint parameter distribution (0 = off).")
 @click.option("--alphas", default="0,0.25,0.5,0.75,1", show_default=True, help="Fuzzy alpha-levels.")
 @click.option("--bootstrap", "n_boot", type=int, default=2000, show_default=True, help="Bootstrap resamples.")
+@click.option("--bootstrap-method", type=click.Choice(["moving-block", "stationary", "iid"]), default="moving-block",
+              show_default=True, help="Resampling of the applications in procedure order (block length from the data).")
 @click.option("--backend", type=click.Choice(["auto", "c", "numpy", "reference"]), default="auto",
               show_default=True, help="Evaluator of the eigenvalues.")
 @click.option("--quiet", is_flag=True, help="No progress output.")
-def command(data, columns, models, out_dir, seed, workers, scheduler, mc, alphas, n_boot, backend, quiet):
+def command(data, columns, models, out_dir, seed, workers, scheduler, mc, alphas, n_boot, bootstrap_method,
+            backend, quiet):
     """Probability of stability of the brake model per friction model, as a fuzzy number.
 
     Identifies each friction law per application, propagates the aleatory spread (empirical
@@ -60,7 +63,7 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, mc, alphas
     if n_boot < 1:
         raise UserError(f"--bootstrap must be >= 1, got {n_boot}")
     options = StudyOptions(models=names, alphas=parse_alphas(alphas), seed=seed, n_boot=n_boot,
-                           mc=mc, backend=backend)
+                           bootstrap_method=bootstrap_method, mc=mc, backend=backend)
     stages = Stages(quiet=quiet)
     with make_executor(workers=workers, scheduler=scheduler) as executor:
         result = run_study(data, parse_column_mapping(columns) or None, options, executor, stages)
@@ -80,7 +83,8 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, mc, alphas
             p = r["p_stable"]
             ci = r["bootstrap"]["nominal"]
             click.echo(f"{name}: P(stable) = {p['nominal']:.4f}  [{p['min']:.4f}, {p['max']:.4f}] (alpha = 0), "
-                       f"{100 * r['bootstrap']['level']:.0f} % CI {ci['lo']:.4f}..{ci['hi']:.4f}, "
+                       f"{100 * r['bootstrap']['level']:.0f} % CI {ci['lo']:.4f}..{ci['hi']:.4f} "
+                       f"({r['bootstrap']['method']} bootstrap, block {r['bootstrap']['block_length']:g}), "
                        f"{r['n_applications']} applications, {r['n_failed']} excluded")
         if result.summary["data"].get("synthetic"):
             click.echo("data: the built-in synthetic procedure (demonstration numbers, not a measurement; "

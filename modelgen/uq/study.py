@@ -42,6 +42,7 @@ MC_CHUNK = 20000
 class StudyOptions:
     """Settings of one study. ``alphas``: fuzzy levels (0 and 1 always added);
     ``n_boot``: bootstrap resamples; ``mc``: Monte Carlo samples per model (0 = off);
+    ``bootstrap_method``: resampling of the applications (:data:`.bootstrap.METHODS`);
     ``chunk_size``: applications per executor task; ``backend``: evaluator backend;
     ``example_application``: application shown in the bias figures (None = first usable)."""
 
@@ -50,6 +51,7 @@ class StudyOptions:
     seed: int = 0
     n_boot: int = 2000
     ci_level: float = 0.95
+    bootstrap_method: str = bootstrap.DEFAULT_METHOD
     mc: int = 0
     chunk_size: int = 16
     backend: str = "auto"
@@ -199,7 +201,7 @@ def _summarise(ms: ModelStudy, opts: StudyOptions) -> dict:
     interior = fuzzy.interior_more_extreme(g, ms.values[valid])
     boot = bootstrap.bootstrap_p_stable(
         {"nominal": ms.nominal, "min": ms.upper, "max": ms.lower},
-        n_boot=opts.n_boot, seed=opts.seed, level=opts.ci_level)
+        n_boot=opts.n_boot, seed=opts.seed, level=opts.ci_level, method=opts.bootstrap_method)
     meta = boot.pop("_meta")
     mu_w = [r.bands["mu"][1] - r.bands["mu"][0] for r, v in zip(ms.records, valid) if v and "mu" in r.bands]
     t_w = [r.bands["T_p"][1] - r.bands["T_p"][0] for r, v in zip(ms.records, valid) if v and "T_p" in r.bands]
@@ -227,7 +229,10 @@ def _summarise(ms: ModelStudy, opts: StudyOptions) -> dict:
                   "interior_more_extreme": [int(c) for c in interior],
                   "corners_are_extremes": bool(np.all(interior == 0)),
                   "points_per_application": len(g), "band_dimensions": g.dim},
-        "bootstrap": {"level": meta["level"], "n_boot": meta["n_boot"], **boot},
+        "bootstrap": {"level": meta["level"], "n_boot": meta["n_boot"], **boot,
+                      "method": meta["method"], "block_length": meta["block_length"],
+                      "lag1_autocorrelation": meta["lag1_autocorrelation"]["nominal"],
+                      "lag1_autocorrelation_indicator": meta["lag1_autocorrelation_indicator"]["nominal"]},
         "max_real": {"nominal": cdf.moments(ms.nominal), "min": cdf.moments(ms.lower),
                      "max": cdf.moments(ms.upper)},
         "band": band,
@@ -396,7 +401,8 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
             "versions": _versions(),
             "seed": int(options.seed),
             "options": {"alphas": [float(a) for a in fuzzy.check_alphas(options.alphas)],
-                        "n_boot": options.n_boot, "ci_level": options.ci_level, "mc": options.mc,
+                        "n_boot": options.n_boot, "ci_level": options.ci_level,
+                        "bootstrap_method": options.bootstrap_method, "mc": options.mc,
                         "chunk_size": options.chunk_size, "backend": options.backend},
             "evaluators": {n: str(getattr(registry.evaluator(n, options.backend), "backend", options.backend))
                            for n in options.models},
