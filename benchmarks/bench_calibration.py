@@ -1,0 +1,187 @@
+"""Calibration of the sampling interval: spread of P(stable) over independent procedures.
+
+Runs the whole study on K independent synthetic procedures (the built-in generator with
+seeds ``--seeds``, default 100-115) and compares, per friction model, the standard
+deviation of the nominal P(stable) over the procedures (what "another procedure on the
+same material" really does) with the mean standard error the bootstrap reports from one
+procedure, for every bootstrap method (iid, moving-block, stationary) on the same study
+arrays. A calibrated interval has ratio spread / mean SE near 1; the acceptance band of
+issue 11 is [0.6, 1.6] for both models.
+
+The standard deviation over K procedures is itself uncertain: its standard error,
+``sd / sqrt(2 (K - 1))`` (normal approximation), is printed beside it; use 16 or more
+seeds for a ratio good to about +-20 %.
+
+By default every procedure has the generator's default size, so the serial-correlation
+structure (power blocks, carried-over temperature, pad memory) is the study's own.
+``--applications`` / ``--duration`` shorten it for a smoke test only: a shorter duration
+keeps the sequence of applications (schedule, carried-over state, pad memory) but
+changes what one application holds (the ramp-in weighs more in the mean COF, so the
+Coulomb P(stable) moves); fewer applications change the sequence itself (fewer power
+blocks, a shorter sequence relative to the memory). The header says which was used.
+
+Usage (from the repository root)::
+
+    python benchmarks/bench_calibration.py [--seeds 100-115] [--workers 2] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from multiprocessing import get_context
+from pathlib import Path
+
+METHODS = ("iid", "moving-block", "stationary")
+ACCEPT = (0.6, 1.6)
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"100-115"`` or ``"100,103,107"`` (or a mix) -> sorted unique seeds."""
+    seeds: set[int] = set()
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        if "-" in part:
+            a, b = (int(x) for x in part.split("-", 1))
+            seeds.update(range(a, b + 1))
+        else:
+            seeds.add(int(part))
+    if not seeds:
+        raise argparse.ArgumentTypeError(f"no seeds in {text!r}")
+    return sorted(seeds)
+
+
+def one_procedure(task: tuple) -> dict:
+    """Synthesize one procedure, run the study, bootstrap its arrays with every method."""
+    seed, synth_args, n_boot = task
+    import numpy as np
+
+    from modelgen.data import synthesize
+    from modelgen.uq import bootstrap
+    from modelgen.uq.study import StudyOptions, run_study
+
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix=f"modelgen-calib-{seed}-") as tmp:
+        path = Path(tmp) / f"procedure-{seed}.parquet"
+        synthesize(path, seed=seed, **synth_args)
+        result = run_study(path, options=StudyOptions(n_boot=n_boot, seed=0))
+    out = {"seed": seed, "models": {}}
+    for name, ms in result.models.items():
+        curves = {"nominal": ms.nominal, "min": ms.upper, "max": ms.lower}
+        row = {"label": ms.label, "p_stable": ms.summary["p_stable"]["nominal"],
+               "n": int(np.isfinite(ms.nominal).sum()), "methods": {}}
+        for method in METHODS:
+            b = bootstrap.bootstrap_p_stable(curves, n_boot=n_boot, seed=0, method=method)
+            meta = b["_meta"]
+            row["methods"][method] = {"std": b["nominal"]["std"], "block_length": meta["block_length"]}
+            row["lag1"] = meta["lag1_autocorrelation"]["nominal"]
+            row["lag1_indicator"] = meta["lag1_autocorrelation_indicator"]["nominal"]
+        out["models"][name] = row
+    out["seconds"] = time.perf_counter() - t0
+    return out
+
+
+def run_all(seeds: list[int], synth_args: dict, n_boot: int, workers: int) -> list[dict]:
+    tasks = [(s, synth_args, n_boot) for s in seeds]
+    done: list[dict] = []
+
+    def report(res: dict) -> None:
+        done.append(res)
+        ps = ", ".join(f"{m['label']} P = {m['p_stable']:.3f}" for m in res["models"].values())
+        print(f"bench_calibration: seed {res['seed']} done ({len(done)}/{len(seeds)}, "
+              f"{res['seconds']:.1f} s): {ps}", file=sys.stderr, flush=True)
+
+    if workers <= 1:
+        for t in tasks:
+            report(one_procedure(t))
+    else:
+        os.environ.setdefault("OMP_NUM_THREADS", "1")   # one process per core, no oversubscription
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+            for fut in as_completed([pool.submit(one_procedure, t) for t in tasks]):
+                report(fut.result())
+    return sorted(done, key=lambda r: r["seed"])
+
+
+def summarise(results: list[dict]) -> dict:
+    import numpy as np
+
+    out = {}
+    for name in results[0]["models"]:
+        rows = [r["models"][name] for r in results]
+        p = np.array([row["p_stable"] for row in rows])
+        k = p.size
+        sd = float(p.std(ddof=1)) if k > 1 else float("nan")
+        entry = {"label": rows[0]["label"], "k": k, "p_mean": float(p.mean()), "spread": sd,
+                 "spread_se": sd / math.sqrt(2 * (k - 1)) if k > 1 else float("nan"),
+                 "lag1_mean": float(np.mean([row["lag1"] for row in rows])),
+                 "lag1_indicator_mean": float(np.mean([row["lag1_indicator"] for row in rows])),
+                 "methods": {}}
+        for method in METHODS:
+            se = np.array([row["methods"][method]["std"] for row in rows])
+            bl = np.array([row["methods"][method]["block_length"] for row in rows])
+            ratio = sd / float(se.mean())
+            entry["methods"][method] = {
+                "mean_se": float(se.mean()), "ratio": ratio,
+                "block_length": {"median": float(np.median(bl)), "min": float(bl.min()), "max": float(bl.max())},
+                "accepted": bool(ACCEPT[0] <= ratio <= ACCEPT[1])}
+        out[name] = entry
+    return out
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("100-115"),
+                        help="seeds of the synthetic procedures, e.g. 100-115 or 100,101,107 (default 100-115)")
+    parser.add_argument("--workers", type=int, default=1, help="procedures run in parallel processes")
+    parser.add_argument("--n-boot", type=int, default=2000, help="bootstrap resamples (default 2000)")
+    parser.add_argument("--applications", type=int, default=None, help="applications per procedure (changes the "
+                        "correlation structure; default: the generator's)")
+    parser.add_argument("--duration", type=float, default=None, help="seconds per application (default: generator's)")
+    parser.add_argument("--json", type=Path, default=None, help="also write the numbers to this file")
+    args = parser.parse_args()
+    if len(args.seeds) < 2:
+        parser.error("need at least two seeds for a spread")
+    synth_args = {}
+    if args.applications is not None:
+        synth_args["n_applications"] = args.applications
+    if args.duration is not None:
+        synth_args["duration"] = args.duration
+    from modelgen.data import synth
+
+    t0 = time.perf_counter()
+    results = run_all(args.seeds, synth_args, args.n_boot, args.workers)
+    wall = time.perf_counter() - t0
+    table = summarise(results)
+    seeds = args.seeds
+    print(f"calibration of the bootstrap: {len(seeds)} synthetic procedures (generator version "
+          f"{synth.GENERATOR_VERSION}, seeds {seeds[0]}..{seeds[-1]}"
+          f"{', ' + json.dumps(synth_args) if synth_args else ', default size'}), "
+          f"{args.n_boot} resamples, {wall:.0f} s with {args.workers} worker(s)")
+    print("ratio = spread of nominal P(stable) over the procedures / mean bootstrap standard error "
+          f"(calibrated: ~1; accepted: {ACCEPT[0]}..{ACCEPT[1]})")
+    for name, e in table.items():
+        print(f"\n{e['label']} ({name}): P(stable) mean {100 * e['p_mean']:.1f} %, spread (sd) "
+              f"{100 * e['spread']:.2f} ± {100 * e['spread_se']:.2f} pp over {e['k']} procedures; "
+              f"lag-1 autocorrelation of max Re {e['lag1_mean']:.2f} (indicator {e['lag1_indicator_mean']:.2f})")
+        print(f"  {'method':<14}{'mean SE (pp)':>13}{'ratio':>8}   {'block length median [min, max]':<32}verdict")
+        for method, m in e["methods"].items():
+            bl = m["block_length"]
+            blocks = f"{bl['median']:.0f} [{bl['min']:.0f}, {bl['max']:.0f}]"
+            print(f"  {method:<14}{100 * m['mean_se']:>13.2f}{m['ratio']:>8.2f}   {blocks:<32}"
+                  f"{'accepted' if m['accepted'] else 'outside'}")
+    if args.json:
+        args.json.write_text(json.dumps({"seeds": seeds, "synth_args": synth_args, "n_boot": args.n_boot,
+                                         "models": table, "procedures": results}, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
