@@ -200,6 +200,62 @@ class ApplicationFit:
         return out
 
 
+class BatchRefit:
+    """:meth:`ApplicationFit.refit` for many applications in one vectorised solve.
+
+    ``BatchRefit(fits)`` stacks the stored regression statistics of the fits of one law
+    (same library) once; ``batch(apps, shifts)`` with ``apps`` (K,) int indices into
+    ``fits`` and ``shifts`` (K, 2) rows ``(d_mu, d_T)`` returns (K, n_params) in the order
+    of the fits' ``params``, equal to ``fits[apps[i]].refit(shifts[i])`` row by row (to
+    rounding: the same normal equations, multiplied in another order).
+    Rows of fits without refit statistics (failed, Coulomb) are NaN.
+    """
+
+    def __init__(self, fits: list):
+        self.have = np.array([f._stats is not None and f._library is not None for f in fits], dtype=bool)
+        self.n_params = len(fits[0].params) if fits else 0
+        first = next((f for f, h in zip(fits, self.have) if h), None)
+        self.library = first._library if first is not None else None
+        self.rates = []
+        if first is None:
+            return
+        stats = [f._stats if h else None for f, h in zip(fits, self.have)]
+        for j, (terms, nb) in enumerate(zip(first._stats.expansions, first._stats.n_basis)):
+            G = np.stack([st.grams[j] if st else np.eye(nb) for st in stats])
+            h = np.stack([st.moments[j] if st else np.zeros(nb) for st in stats])
+            self.rates.append((terms, nb, G, h))
+        self.rcond = np.array([max(st.rcond ** 2, 1e-15) if st else 1e-15 for st in stats])
+        self.blocked = np.zeros((len(fits), self.n_params), dtype=bool)
+        for i, st in enumerate(stats):
+            if st is None:
+                self.blocked[i] = True
+            elif st.blocked:
+                self.blocked[i, list(st.blocked)] = True
+
+    def __call__(self, apps, shifts) -> np.ndarray:
+        apps = np.asarray(apps, dtype=np.int64).ravel()
+        shifts = np.atleast_2d(np.asarray(shifts, dtype=np.float64))
+        if self.library is None:
+            return np.full((apps.size, self.n_params), np.nan)
+        n_states = len(self.library.states)
+        d = np.zeros((apps.size, n_states))
+        d[:, :min(n_states, shifts.shape[1])] = shifts[:, :n_states]
+        coefs = []
+        for terms, nb, G, h in self.rates:
+            C = _library.shift_matrix(terms, nb, d)               # (K, nb, k)
+            Ct = C.transpose(0, 2, 1)
+            A = Ct @ G[apps] @ C
+            rhs = (Ct @ h[apps][:, :, None])[:, :, 0]
+            scale = np.sqrt(np.einsum("kii->ki", A))
+            scale = np.where(scale > 0, scale, 1.0)
+            An = A / scale[:, :, None] / scale[:, None, :]
+            inv = np.linalg.pinv(An, rcond=self.rcond[apps], hermitian=True)
+            coefs.append((inv @ (rhs / scale)[:, :, None])[:, :, 0] / scale)
+        out = self.library.to_parameters(coefs)
+        out[self.blocked[apps]] = np.nan
+        return out
+
+
 def _failed(app_id, prepared: PreparedLaw, reason: str, diagnostics=None) -> ApplicationFit:
     return ApplicationFit(int(app_id), prepared.name, "failed", reason,
                           {p: float("nan") for p in prepared.params}, diagnostics or {})
