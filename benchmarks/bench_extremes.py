@@ -39,30 +39,16 @@ def main() -> int:
     args = parser.parse_args()
 
     from modelgen import registry
-    from modelgen.data import default_procedure, open_procedure, scaling
-    from modelgen.identify.fit import BatchRefit, fit_application
+    from modelgen.identify.fit import BatchRefit
     from modelgen.uq import extremes, fuzzy
-    from modelgen.uq.study import reference_power
-    from modelgen.uq.tasks import prepared_law
+    from study_fits import PLAIN, STATEFUL, fit_procedure
 
-    path = args.data or default_procedure()
-    proc = open_procedure(path)
-    apps = list(proc.applications())[: args.applications]
-    stateful, plain = "hoffmann_ostermeyer", "hoffmann_coulomb"
-    law = prepared_law(stateful)
-    t0 = time.perf_counter()
-    fits = [fit_application(a, law) for a in apps]
-    print(f"{len(apps)} applications of {path.name}, fitted in {time.perf_counter() - t0:.1f} s")
-    s = scaling.scale_factor(reference_power(stateful, "auto"), scaling.reference_power(proc))
-
+    fits, names, s, max_real_law, label = fit_procedure(args.data, args.applications)
+    print(label)
+    stateful, plain = STATEFUL, PLAIN
     problems = {}
     ok = [f for f in fits if f.status == "ok"]
-    names = list(ok[0].params)
-    ev = registry.evaluator(stateful, "auto")
     refit = BatchRefit(ok)
-
-    def max_real_law(P):
-        return ev.max_real(scaling.to_model_units({k: P[:, j] for j, k in enumerate(names)}, s))
 
     problems[stateful] = (extremes.refit_objective(refit, max_real_law), fuzzy.Grid(2),
                           np.array([[f.mu_band[0], f.T_band[0]] for f in ok]),

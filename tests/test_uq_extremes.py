@@ -137,3 +137,10 @@ def test_batch_refit_equals_refit_per_application():
     # the same normal equations, multiplied in another order: equal to rounding of an
     # ill-conditioned solve (measured 2e-11 relative; the fit's own standard errors are ~1e-2)
     assert np.allclose(batch, single, rtol=1e-9, equal_nan=True)
+    # the full parameter covariance carries the standard errors the fit reports
+    for f in fits:
+        se = np.sqrt(np.diag(f.covariance))
+        rel = [f.diagnostics[f"rel_se_{k}"] for k in f.params]
+        assert np.allclose(se / np.abs(list(f.params.values())), rel, rtol=1e-12)
+        assert np.allclose(f.covariance, f.covariance.T)
+        assert np.all(np.linalg.eigvalsh(f.covariance) > -1e-9 * se.max() ** 2)

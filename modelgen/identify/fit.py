@@ -143,7 +143,10 @@ class ApplicationFit:
     NaN when not determined); diagnostics: numbers about the fit (condition numbers,
     residuals, TVR iterations, ...); mu_band, T_band: (min, max) of the bias
     measured(smoothed) - simulated; coulomb: mean/min/max of the smoothed COF;
-    trace: downsampled arrays for bias figures (keys time, mu, mu_sim, T, T_sim) or None.
+    trace: downsampled arrays for bias figures (keys time, mu, mu_sim, T, T_sim) or None;
+    covariance: (n_params, n_params) delta-method covariance of ``params`` (their order,
+    tribometer units) from the regression, NaN rows and columns for parameters set to
+    NaN; None without a regression (Coulomb, failed). Not updated by ``refine``.
     """
 
     application: int
@@ -158,6 +161,7 @@ class ApplicationFit:
     trace: dict | None = None
     _library: object = field(default=None, repr=False)
     _stats: object = field(default=None, repr=False)
+    covariance: np.ndarray | None = field(default=None, repr=False)
 
     def corners(self) -> np.ndarray:
         """The paper's four envelope shifts (4, 2): (mu lo|hi) x (T lo|hi) of the bands."""
@@ -315,8 +319,10 @@ def _regress(lib: _library.Library, j: int, values: dict, target: np.ndarray, ro
     return xi, cov, flagged, diag
 
 
-def _parameter_errors(lib: _library.Library, coefs: list, covs: list) -> np.ndarray:
-    """Standard errors of the parameters (delta method, numerical Jacobian of the map)."""
+def _parameter_covariance(lib: _library.Library, coefs: list, covs: list) -> np.ndarray:
+    """Covariance (n_params, n_params) of the parameters: delta method, J C J^T with the
+    numerical Jacobian J of the coefficient -> parameter map and the block-diagonal
+    coefficient covariance C of the rates' regressions (NaN entries count as unbounded)."""
     flat = np.concatenate(coefs)
     sizes = [c.size for c in coefs]
     cov = np.zeros((flat.size, flat.size))
@@ -330,8 +336,7 @@ def _parameter_errors(lib: _library.Library, coefs: list, covs: list) -> np.ndar
     vals = lib.to_parameters(np.split(pert, split, axis=1))
     J = (vals[: flat.size] - vals[flat.size:]).T / (2 * h)  # (n_params, K)
     with np.errstate(invalid="ignore"):
-        var = np.einsum("pk,kl,pl->p", J, np.nan_to_num(cov, nan=np.inf, posinf=1e300), J)
-    return np.sqrt(np.abs(var))
+        return J @ np.nan_to_num(cov, nan=np.inf, posinf=1e300) @ J.T
 
 
 def _dt(app) -> float:
@@ -411,7 +416,8 @@ def fit_application(app, law, options=None) -> ApplicationFit:
     deps = lib.depends_on()
     degenerate = [i for i, p in enumerate(lib.parameters)
                   if any(k in flagged_terms[j] for j, k in deps[p])]
-    errors = _parameter_errors(lib, coefs, covs)
+    param_cov = _parameter_covariance(lib, coefs, covs)
+    errors = np.sqrt(np.abs(np.diag(param_cov)))
     with np.errstate(divide="ignore", invalid="ignore"):
         rel = errors / np.abs(raw_params)
     for p, e in zip(lib.parameters, rel):
@@ -486,8 +492,10 @@ def fit_application(app, law, options=None) -> ApplicationFit:
             if i_T is not None:
                 trace.update(T=values[state_names[i_T]][idx], T_sim=simulated[i_T][idx])
     stats = _refit_stats(lib, values, derivs, rows, tuple(blocked), opts.rcond)
+    param_cov[blocked, :] = np.nan
+    param_cov[:, blocked] = np.nan
     return ApplicationFit(app_id, prepared.name, status, reason, params, diagnostics, mu_band, T_band,
-                          coulomb, trace, lib, stats)
+                          coulomb, trace, lib, stats, param_cov if not diagnostics.get("refined") else None)
 
 
 def _refit_stats(lib, values, derivs, rows, blocked, rcond) -> _RefitStats:
