@@ -32,3 +32,9 @@ def test_default_study_reproduces_the_central_finding(tmp_path):
     # the paper's central finding: the Ostermeyer law's model-error band is much narrower
     assert widths["hoffmann_ostermeyer"] < 0.25 * widths["hoffmann_coulomb"]
     assert widths["hoffmann_coulomb"] > 0.3
+    # the numbers the docs quote from the default study are this run's
+    from modelgen import docnumbers
+
+    stale = docnumbers.stale(summary, docnumbers.default_files())
+    assert not stale, "docs numbers differ from the default study (run python -m modelgen.docnumbers):\n" + \
+        "\n".join(stale)

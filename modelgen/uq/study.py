@@ -310,10 +310,11 @@ def _headline(summaries: dict) -> str:
     p, ci = r["p_stable"], r["bootstrap"]["nominal"]
     return (f"With the {r['label']} friction law, {100 * p['nominal']:.1f} % of the procedure's "
             f"{r['n_applications']} usable applications give a stable brake model "
-            f"({100 * (1 - p['nominal']):.1f} % a self-excited, potentially squealing one). The law's model "
-            f"error moves this between {100 * p['min']:.1f} % and {100 * p['max']:.1f} %; the finite number "
-            f"of applications adds a {100 * r['bootstrap']['level']:.0f} % confidence interval of "
-            f"{100 * ci['lo']:.1f} … {100 * ci['hi']:.1f} %.")
+            f"({100 * (1 - p['nominal']):.1f} % a self-excited, potentially squealing one) at the model's one "
+            f"operating point. The law's model error alone, all else fixed, spans {100 * p['min']:.1f} % to "
+            f"{100 * p['max']:.1f} %; the finite, serially correlated sequence of applications gives a "
+            f"{100 * r['bootstrap']['level']:.0f} % confidence interval of "
+            f"{100 * ci['lo']:.1f} … {100 * ci['hi']:.1f} % ({r['bootstrap']['method']} bootstrap).")
 
 
 def run_study(data: str | Path | None = None, columns: dict | None = None,
@@ -421,10 +422,12 @@ def _scaling(procedure, model_name: str, backend: str) -> dict:
     p_ref = scaling.reference_power(procedure)
     s = scaling.scale_factor(r_ref, p_ref)
     return {"s": s, "r_ref_model": r_ref, "p_ref_tribometer_w": p_ref,
-            "description": f"the model's friction power |r| = s·|F_n v| with s = r_ref_model / P_ref = "
+            "description": f"the model's load-speed product |r| = s·|F_n v| with s = r_ref_model / P_ref = "
                            f"{r_ref:.4g} / {p_ref:.4g} W = {s:.4g} (r_ref_model = |F_n0 v_belt| of "
                            f"{model_name} at its defaults, P_ref = median over applications of the mean "
-                           f"tribometer friction power); alpha/s, s·beta, s·gamma, epsilon/s, delta and T0 "
+                           f"tribometer load-speed product F_n·v, not the friction power μ·F_n·v); every "
+                           f"application is evaluated at this one operating point; alpha/s, s·beta, s·gamma, "
+                           f"epsilon/s, delta and T0 "
                            f"unchanged."}
 
 
