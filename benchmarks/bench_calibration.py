@@ -60,8 +60,9 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def one_procedure(task: tuple) -> dict:
-    """Synthesize one procedure, run the study, bootstrap its arrays with every method."""
-    seed, synth_args, n_boot = task
+    """Synthesize one procedure, run the study, bootstrap its arrays with every method
+    (and with the moving-block bootstrap at each fixed block length asked for)."""
+    seed, synth_args, n_boot, fixed = task
     import numpy as np
 
     from modelgen.data import synthesize
@@ -84,13 +85,15 @@ def one_procedure(task: tuple) -> dict:
             row["methods"][method] = {"std": b["nominal"]["std"], "block_length": meta["block_length"]}
             row["lag1"] = meta["lag1_autocorrelation"]["nominal"]
             row["lag1_indicator"] = meta["lag1_autocorrelation_indicator"]["nominal"]
+        row["fixed"] = {str(b): bootstrap.bootstrap_p_stable(curves, n_boot=n_boot, seed=0, block_length=b)
+                        ["nominal"]["std"] for b in fixed}
         out["models"][name] = row
     out["seconds"] = time.perf_counter() - t0
     return out
 
 
-def run_all(seeds: list[int], synth_args: dict, n_boot: int, workers: int) -> list[dict]:
-    tasks = [(s, synth_args, n_boot) for s in seeds]
+def run_all(seeds: list[int], synth_args: dict, n_boot: int, workers: int, fixed=()) -> list[dict]:
+    tasks = [(s, synth_args, n_boot, tuple(fixed)) for s in seeds]
     done: list[dict] = []
 
     def report(res: dict) -> None:
@@ -132,6 +135,8 @@ def summarise(results: list[dict]) -> dict:
                 "mean_se": float(se.mean()), "ratio": ratio,
                 "block_length": {"median": float(np.median(bl)), "min": float(bl.min()), "max": float(bl.max())},
                 "accepted": bool(ACCEPT[0] <= ratio <= ACCEPT[1])}
+        entry["fixed_block_ratio"] = {b: sd / float(np.mean([row["fixed"][b] for row in rows]))
+                                      for b in rows[0]["fixed"]}
         out[name] = entry
     return out
 
@@ -145,6 +150,8 @@ def main() -> int:
     parser.add_argument("--applications", type=int, default=None, help="applications per procedure (changes the "
                         "correlation structure; default: the generator's)")
     parser.add_argument("--duration", type=float, default=None, help="seconds per application (default: generator's)")
+    parser.add_argument("--fixed-blocks", default="", metavar="B,B,...",
+                        help="also the ratio of the moving-block bootstrap at these fixed block lengths")
     parser.add_argument("--json", type=Path, default=None, help="also write the numbers to this file")
     args = parser.parse_args()
     if len(args.seeds) < 2:
@@ -157,7 +164,8 @@ def main() -> int:
     from modelgen.data import synth
 
     t0 = time.perf_counter()
-    results = run_all(args.seeds, synth_args, args.n_boot, args.workers)
+    fixed = [int(b) for b in args.fixed_blocks.split(",") if b.strip()]
+    results = run_all(args.seeds, synth_args, args.n_boot, args.workers, fixed)
     wall = time.perf_counter() - t0
     table = summarise(results)
     seeds = args.seeds
@@ -177,6 +185,9 @@ def main() -> int:
             blocks = f"{bl['median']:.0f} [{bl['min']:.0f}, {bl['max']:.0f}]"
             print(f"  {method:<14}{100 * m['mean_se']:>13.2f}{m['ratio']:>8.2f}   {blocks:<32}"
                   f"{'accepted' if m['accepted'] else 'outside'}")
+        if e["fixed_block_ratio"]:
+            print("  moving block, fixed length: "
+                  + ", ".join(f"b = {b}: {r:.2f}" for b, r in e["fixed_block_ratio"].items()))
     if args.json:
         args.json.write_text(json.dumps({"seeds": seeds, "synth_args": synth_args, "n_boot": args.n_boot,
                                          "models": table, "procedures": results}, indent=2) + "\n")

@@ -70,6 +70,9 @@ def test_log_normal_draws_keep_the_covariance_to_first_order():
     assert np.all(x > 0)
     assert np.allclose(np.cov(x.T), cov[0], rtol=0.06)
     assert np.allclose(x.mean(axis=0), mean[0], rtol=0.003)
+    # seeded per model: (seed, model index) words give their own, reproducible streams
+    a, b = (propagation.draw(mean, cov, 5, seed=(3, k)) for k in (0, 1))
+    assert not np.array_equal(a, b) and np.array_equal(a, propagation.draw(mean, cov, 5, seed=(3, 0)))
 
 
 def test_combination_with_the_band_is_an_interval_sum():

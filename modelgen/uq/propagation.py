@@ -47,6 +47,17 @@ linearisation fails, or when read as a probability of the combined result. It is
 conservative (wider than needed) where the covariance already contains the model error:
 the regression covariance is inflated by the residuals' correlation time, and those
 residuals are partly the law's bias the band already covers.
+
+Integration hook (what the study calls per model whose fits carry a covariance; ``mean``
+and ``cov`` in application order, NaN rows for applications without one)::
+
+    sd_lin, _, nominal = linearised(max_real, mean, cov)
+    result = sampled(max_real, mean, cov, seed=(options.seed, model_index),
+                     log_mask=np.all(mean > 0, axis=0))
+    summary["identification"] = summarise(nominal, sd_lin, result, grid, band_lower, band_upper)
+
+with ``band_lower``/``band_upper`` (m, n) the per-level envelopes of max Re over the band
+(:meth:`.fuzzy.Grid.envelope`, or the refined ones of :func:`.extremes.refine_extremes`).
 """
 
 from __future__ import annotations
@@ -125,13 +136,14 @@ class Sampled:
     level: float
 
 
-def draw(mean, cov, n_draws: int = DEFAULT_DRAWS, seed: int = 0, log_mask=None) -> np.ndarray:
+def draw(mean, cov, n_draws: int = DEFAULT_DRAWS, seed=0, log_mask=None) -> np.ndarray:
     """Seeded draws (n, n_draws, p) from ``N(mean, cov)`` per application.
 
     ``log_mask`` (p,) bool: those parameters are drawn log-normally with the covariance
     mapped to logarithms (``C_ij / (m_i m_j)``), which requires their mean to be positive
     (elsewhere the draw falls back to normal). A covariance that is not positive
-    semi-definite by rounding is projected onto its non-negative eigenvalues.
+    semi-definite by rounding is projected onto its non-negative eigenvalues. ``seed``: an
+    int or a tuple of ints (e.g. the study's seed and the model's index).
     """
     mean, cov = _check(mean, cov)
     n, p = mean.shape
@@ -143,13 +155,14 @@ def draw(mean, cov, n_draws: int = DEFAULT_DRAWS, seed: int = 0, log_mask=None) 
     c = np.where(np.isfinite(c), c, 0.0)
     w, V = np.linalg.eigh(0.5 * (c + c.transpose(0, 2, 1)))
     L = V * np.sqrt(np.maximum(w, 0.0))[:, None, :]
-    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x1D]))
+    words = [int(w) for w in np.atleast_1d(seed)]
+    rng = np.random.default_rng(np.random.SeedSequence(words + [0x1D]))
     z = rng.standard_normal((n, int(n_draws), p))
     x = centre[:, None, :] + np.einsum("kij,ksj->ksi", L, z)
     return np.where(as_log[:, None, :], np.exp(np.where(as_log[:, None, :], x, 0.0)), x)
 
 
-def sampled(max_real, mean, cov, *, n_draws: int = DEFAULT_DRAWS, seed: int = 0, level: float = 0.95,
+def sampled(max_real, mean, cov, *, n_draws: int = DEFAULT_DRAWS, seed=0, level: float = 0.95,
             log_mask=None) -> Sampled:
     """Monte Carlo of max Re under each application's parameter law (see :func:`draw`)."""
     mean, cov = _check(mean, cov)
