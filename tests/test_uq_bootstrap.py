@@ -83,8 +83,12 @@ def test_iid_method_reproduces_the_former_resampling():
     expected = rng.integers(0, 77, size=(30, 77))
     got = bootstrap.resample_indices(np.random.default_rng(np.random.SeedSequence([4, 0xB007])), 77, 30, "iid")
     assert np.array_equal(got, expected)
-    with pytest.raises(ValueError, match="unknown bootstrap method"):
+    from modelgen.errors import UserError
+
+    with pytest.raises(UserError, match="unknown bootstrap method 'jackknife'"):
         bootstrap.resample_indices(rng, 10, 2, "jackknife")
+    with pytest.raises(UserError, match="unknown bootstrap method"):
+        bootstrap.bootstrap_p_stable({"nominal": np.zeros(5)}, method="blocks")
 
 
 def test_block_bootstrap_standard_error_is_calibrated_on_a_correlated_sequence():

@@ -34,6 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import UserError
+
 METHODS = ("moving-block", "stationary", "iid")
 DEFAULT_METHOD = "moving-block"
 
@@ -163,7 +165,7 @@ def resample_indices(rng: np.random.Generator, n: int, n_boot: int, method: str,
                      block_length: float = 1.0) -> np.ndarray:
     """Bootstrap index sets (n_boot, n) into a sequence of length ``n`` for ``method``."""
     if method not in METHODS:
-        raise ValueError(f"unknown bootstrap method {method!r} (use {', '.join(METHODS)})")
+        raise UserError(f"unknown bootstrap method {method!r} (use {', '.join(METHODS)})")
     if method == "iid":
         return rng.integers(0, n, size=(int(n_boot), n))
     if method == "moving-block":
@@ -195,7 +197,7 @@ def bootstrap_p_stable(curves: dict[str, np.ndarray], *, n_boot: int = 2000, see
     "lag1_autocorrelation_indicator": {name: same of the indicator}}``.
     """
     if method not in METHODS:
-        raise ValueError(f"unknown bootstrap method {method!r} (use {', '.join(METHODS)})")
+        raise UserError(f"unknown bootstrap method {method!r} (use {', '.join(METHODS)})")
     names = list(curves)
     stacked = np.vstack([np.asarray(curves[k], dtype=np.float64).ravel() for k in names])
     keep = np.all(np.isfinite(stacked), axis=0)
