@@ -9,7 +9,7 @@ import modelgen
 from modelgen.data import Application
 from modelgen.data import synth
 from modelgen.identify.bands import LawSimulator, simulator
-from modelgen.identify.fit import ApplicationFit, fit_application, fit_procedure, prepare
+from modelgen.identify.fit import ApplicationFit, BatchRefit, fit_application, fit_procedure, prepare
 
 NAMES = ("alpha", "beta", "gamma", "delta", "epsilon", "T0")
 
@@ -101,6 +101,36 @@ def test_refit_is_the_fit_of_shifted_data(prepared):
     assert corners.shape == (4, 2) and fit.refit(corners).shape == (4, 6)
     # a higher temperature envelope moves the base temperature up by the same amount
     np.testing.assert_allclose(got[1, 5] - got[0, 5], 8.0, rtol=0.05)
+
+
+def test_batch_refit_equals_refit_per_application(clean, prepared):
+    _, fits = clean
+    n = 3000                                             # plus a flat application: all parameters blocked
+    flat = Application(id=99, time=np.arange(n) * 0.01, mu=np.full(n, 0.4), temperature=np.full(n, 100.0),
+                       normal_force=np.full(n, 300.0), velocity=np.full(n, 2.0), rate_hz=100.0)
+    fits = fits[:10] + [fit_application(flat, prepared)] + fits[10:20]
+    rng = np.random.default_rng(2)
+    apps = rng.integers(0, len(fits), 60)
+    shifts = np.column_stack([rng.normal(0, 0.01, 60), rng.normal(0, 2.0, 60)])
+    batch = BatchRefit(fits)(apps, shifts)
+    single = np.vstack([fits[i].refit(shifts[k:k + 1]) for k, i in enumerate(apps)])
+    assert np.array_equal(np.isnan(batch), np.isnan(single))
+    assert np.all(np.isnan(batch[apps == 10])) and np.isfinite(batch[apps != 10]).all()
+    # the same normal equations, multiplied in another order: equal to rounding of an
+    # ill-conditioned solve (measured 2e-11 relative; the fit's own standard errors are ~1e-2)
+    assert np.allclose(batch, single, rtol=1e-9, equal_nan=True)
+
+
+def test_parameter_covariance_carries_the_reported_standard_errors(clean):
+    _, fits = clean
+    for f in fits:
+        ok = np.isfinite(list(f.params.values()))
+        se = np.sqrt(np.diag(f.covariance))
+        rel = np.array([f.diagnostics[f"rel_se_{k}"] for k in f.params])
+        assert np.allclose((se / np.abs(list(f.params.values())))[ok], rel[ok], rtol=1e-12)
+        assert np.all(np.isnan(f.covariance[~ok])) and np.all(np.isnan(f.covariance[:, ~ok]))
+        c = f.covariance[np.ix_(ok, ok)]
+        assert np.allclose(c, c.T) and np.all(np.linalg.eigvalsh(c) > -1e-9 * se[ok].max() ** 2)
 
 
 def test_flat_application_is_flagged_not_invented(prepared):

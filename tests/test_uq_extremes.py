@@ -114,33 +114,3 @@ def test_unusable_applications_are_skipped():
     check = extremes.refine_extremes(objective, lo, hi, grid, values)
     assert all(set(c) <= {1} for c in calls)
     assert np.all(np.isnan(check.lower[:, 0])) and check.upper[0, 1] == pytest.approx(0.5)
-
-
-def test_batch_refit_equals_refit_per_application():
-    import modelgen
-    from modelgen.data import Application, synth
-    from modelgen.identify.fit import BatchRefit, fit_application, prepare
-
-    law = prepare(modelgen.load_model("hoffmann_ostermeyer").symbolic.friction_law)
-    proc = synth.generate(4, seed=5, duration=25.0)
-    m = proc.measured
-    fits = [fit_application(Application(id=i + 1, time=proc.time[i], mu=m["mu"][i],
-                                         temperature=m["temperature"][i], normal_force=m["normal_force"][i],
-                                         velocity=m["velocity"][i], rate_hz=100.0), law)
-            for i in range(4)]
-    rng = np.random.default_rng(2)
-    apps = rng.integers(0, 4, 40)
-    shifts = np.column_stack([rng.normal(0, 0.01, 40), rng.normal(0, 2.0, 40)])
-    batch = BatchRefit(fits)(apps, shifts)
-    single = np.vstack([fits[i].refit(shifts[k:k + 1]) for k, i in enumerate(apps)])
-    assert np.array_equal(np.isnan(batch), np.isnan(single))
-    # the same normal equations, multiplied in another order: equal to rounding of an
-    # ill-conditioned solve (measured 2e-11 relative; the fit's own standard errors are ~1e-2)
-    assert np.allclose(batch, single, rtol=1e-9, equal_nan=True)
-    # the full parameter covariance carries the standard errors the fit reports
-    for f in fits:
-        se = np.sqrt(np.diag(f.covariance))
-        rel = [f.diagnostics[f"rel_se_{k}"] for k in f.params]
-        assert np.allclose(se / np.abs(list(f.params.values())), rel, rtol=1e-12)
-        assert np.allclose(f.covariance, f.covariance.T)
-        assert np.all(np.linalg.eigvalsh(f.covariance) > -1e-9 * se.max() ** 2)
