@@ -143,7 +143,10 @@ class ApplicationFit:
     NaN when not determined); diagnostics: numbers about the fit (condition numbers,
     residuals, TVR iterations, ...); mu_band, T_band: (min, max) of the bias
     measured(smoothed) - simulated; coulomb: mean/min/max of the smoothed COF;
-    trace: downsampled arrays for bias figures (keys time, mu, mu_sim, T, T_sim) or None.
+    trace: downsampled arrays for bias figures (keys time, mu, mu_sim, T, T_sim) or None;
+    covariance: (n_params, n_params) delta-method covariance of ``params`` (their order,
+    tribometer units) from the regression, NaN rows and columns for parameters set to
+    NaN; None without a regression (Coulomb, failed). Not updated by ``refine``.
     """
 
     application: int
@@ -158,6 +161,7 @@ class ApplicationFit:
     trace: dict | None = None
     _library: object = field(default=None, repr=False)
     _stats: object = field(default=None, repr=False)
+    covariance: np.ndarray | None = field(default=None, repr=False)
 
     def corners(self) -> np.ndarray:
         """The paper's four envelope shifts (4, 2): (mu lo|hi) x (T lo|hi) of the bands."""
@@ -197,6 +201,62 @@ class ApplicationFit:
         out = lib.to_parameters(coefs)
         if stats.blocked:
             out[:, list(stats.blocked)] = np.nan
+        return out
+
+
+class BatchRefit:
+    """:meth:`ApplicationFit.refit` for many applications in one vectorised solve.
+
+    ``BatchRefit(fits)`` stacks the stored regression statistics of the fits of one law
+    (same library) once; ``batch(apps, shifts)`` with ``apps`` (K,) int indices into
+    ``fits`` and ``shifts`` (K, 2) rows ``(d_mu, d_T)`` returns (K, n_params) in the order
+    of the fits' ``params``, equal to ``fits[apps[i]].refit(shifts[i])`` row by row (to
+    rounding: the same normal equations, multiplied in another order).
+    Rows of fits without refit statistics (failed, Coulomb) are NaN.
+    """
+
+    def __init__(self, fits: list):
+        self.have = np.array([f._stats is not None and f._library is not None for f in fits], dtype=bool)
+        self.n_params = len(fits[0].params) if fits else 0
+        first = next((f for f, h in zip(fits, self.have) if h), None)
+        self.library = first._library if first is not None else None
+        self.rates = []
+        if first is None:
+            return
+        stats = [f._stats if h else None for f, h in zip(fits, self.have)]
+        for j, (terms, nb) in enumerate(zip(first._stats.expansions, first._stats.n_basis)):
+            G = np.stack([st.grams[j] if st else np.eye(nb) for st in stats])
+            h = np.stack([st.moments[j] if st else np.zeros(nb) for st in stats])
+            self.rates.append((terms, nb, G, h))
+        self.rcond = np.array([max(st.rcond ** 2, 1e-15) if st else 1e-15 for st in stats])
+        self.blocked = np.zeros((len(fits), self.n_params), dtype=bool)
+        for i, st in enumerate(stats):
+            if st is None:
+                self.blocked[i] = True
+            elif st.blocked:
+                self.blocked[i, list(st.blocked)] = True
+
+    def __call__(self, apps, shifts) -> np.ndarray:
+        apps = np.asarray(apps, dtype=np.int64).ravel()
+        shifts = np.atleast_2d(np.asarray(shifts, dtype=np.float64))
+        if self.library is None:
+            return np.full((apps.size, self.n_params), np.nan)
+        n_states = len(self.library.states)
+        d = np.zeros((apps.size, n_states))
+        d[:, :min(n_states, shifts.shape[1])] = shifts[:, :n_states]
+        coefs = []
+        for terms, nb, G, h in self.rates:
+            C = _library.shift_matrix(terms, nb, d)               # (K, nb, k)
+            Ct = C.transpose(0, 2, 1)
+            A = Ct @ G[apps] @ C
+            rhs = (Ct @ h[apps][:, :, None])[:, :, 0]
+            scale = np.sqrt(np.einsum("kii->ki", A))
+            scale = np.where(scale > 0, scale, 1.0)
+            An = A / scale[:, :, None] / scale[:, None, :]
+            inv = np.linalg.pinv(An, rcond=self.rcond[apps], hermitian=True)
+            coefs.append((inv @ (rhs / scale)[:, :, None])[:, :, 0] / scale)
+        out = self.library.to_parameters(coefs)
+        out[self.blocked[apps]] = np.nan
         return out
 
 
@@ -259,8 +319,10 @@ def _regress(lib: _library.Library, j: int, values: dict, target: np.ndarray, ro
     return xi, cov, flagged, diag
 
 
-def _parameter_errors(lib: _library.Library, coefs: list, covs: list) -> np.ndarray:
-    """Standard errors of the parameters (delta method, numerical Jacobian of the map)."""
+def _parameter_covariance(lib: _library.Library, coefs: list, covs: list) -> np.ndarray:
+    """Covariance (n_params, n_params) of the parameters: delta method, J C J^T with the
+    numerical Jacobian J of the coefficient -> parameter map and the block-diagonal
+    coefficient covariance C of the rates' regressions (NaN entries count as unbounded)."""
     flat = np.concatenate(coefs)
     sizes = [c.size for c in coefs]
     cov = np.zeros((flat.size, flat.size))
@@ -274,8 +336,7 @@ def _parameter_errors(lib: _library.Library, coefs: list, covs: list) -> np.ndar
     vals = lib.to_parameters(np.split(pert, split, axis=1))
     J = (vals[: flat.size] - vals[flat.size:]).T / (2 * h)  # (n_params, K)
     with np.errstate(invalid="ignore"):
-        var = np.einsum("pk,kl,pl->p", J, np.nan_to_num(cov, nan=np.inf, posinf=1e300), J)
-    return np.sqrt(np.abs(var))
+        return J @ np.nan_to_num(cov, nan=np.inf, posinf=1e300) @ J.T
 
 
 def _dt(app) -> float:
@@ -355,7 +416,8 @@ def fit_application(app, law, options=None) -> ApplicationFit:
     deps = lib.depends_on()
     degenerate = [i for i, p in enumerate(lib.parameters)
                   if any(k in flagged_terms[j] for j, k in deps[p])]
-    errors = _parameter_errors(lib, coefs, covs)
+    param_cov = _parameter_covariance(lib, coefs, covs)
+    errors = np.sqrt(np.abs(np.diag(param_cov)))
     with np.errstate(divide="ignore", invalid="ignore"):
         rel = errors / np.abs(raw_params)
     for p, e in zip(lib.parameters, rel):
@@ -430,8 +492,10 @@ def fit_application(app, law, options=None) -> ApplicationFit:
             if i_T is not None:
                 trace.update(T=values[state_names[i_T]][idx], T_sim=simulated[i_T][idx])
     stats = _refit_stats(lib, values, derivs, rows, tuple(blocked), opts.rcond)
+    param_cov[blocked, :] = np.nan
+    param_cov[:, blocked] = np.nan
     return ApplicationFit(app_id, prepared.name, status, reason, params, diagnostics, mu_band, T_band,
-                          coulomb, trace, lib, stats)
+                          coulomb, trace, lib, stats, param_cov if not diagnostics.get("refined") else None)
 
 
 def _refit_stats(lib, values, derivs, rows, blocked, rcond) -> _RefitStats:
