@@ -47,8 +47,8 @@ def test_stribeck_law_is_fitted_by_nonlinear_least_squares(stribeck):
     # measured: 0.02-0.4 % median; the acceptance bar is 10 %
     assert np.all(np.median(err, axis=0) < 0.02), np.median(err, axis=0)
     for f in fits:
-        cov = np.asarray(f.covariance["matrix"])
-        assert f.covariance["names"] == ["mu_s", "mu_k", "v_s"] and np.all(np.diag(cov) > 0)
+        cov = np.asarray(f.covariance)
+        assert cov.shape == (3, 3) and np.all(np.diag(cov) > 0) and np.allclose(cov, cov.T)
         lo, hi = f.bands["mu"]
         assert lo < 0 < hi and hi - lo < 0.02
 
@@ -74,7 +74,9 @@ def test_rate_and_state_law_with_unmeasured_state_by_output_error(ratestate):
     assert np.all(np.nanmedian(err, axis=0) < 0.08), dict(zip(free, np.nanmedian(err, axis=0)))
     assert all(f.params["v_0"] == 1.0 for f in fits)          # fixed: held at its default
     ok = [f for f in fits if f.status == "ok"]
-    assert all(f.covariance["names"] == free for f in ok)
+    for f in ok:      # v_0 is fixed: no variance; the others have their Gauss-Newton variance
+        var = dict(zip(law.params, np.diag(f.covariance)))
+        assert var["v_0"] == 0 and all(var[p] > 0 for p in free)
     assert all(f.diagnostics["rmse_sim_mu"] < 0.003 for f in ok)
 
 

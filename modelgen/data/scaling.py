@@ -2,7 +2,7 @@
 
 A law identified on a tribometer runs in the brake model at a different operating point.
 The law file's ``[similarity]`` names the matched law-level quantity ``q`` (an expression
-of the law's inputs, e.g. the friction power ``abs(F_n*v_r)``) and, per parameter and
+of the law's inputs, e.g. the load-speed product ``abs(F_n*v_r)``) and, per parameter and
 state, its exponents (see ``docs/model-files.md``). The mechanics file's
 ``[operating_point]`` names the contact quantities whose steady-state values are the law's
 inputs in the model. With

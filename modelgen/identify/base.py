@@ -228,8 +228,13 @@ class ApplicationFit:
     application: id; law: law name; status: "ok" | "non-identifiable" | "failed";
     reason: why not ok ("" if ok); strategy: "equation-error" | "algebraic" |
     "output-error" (or "" when nothing was fitted); params: law parameter -> value
-    (tribometer units, NaN when not determined); covariance: {"names": free parameters,
-    "matrix": (k, k)} in the parameters' units, or None; diagnostics: numbers about the fit;
+    (tribometer units, NaN when not determined); covariance: (n_params, n_params) in the
+    order of ``params`` and their units — the delta-method covariance of equation error or
+    the Gauss–Newton covariance of the least-squares strategies (of the estimate actually
+    returned, so with ``refine`` that of output error where it was kept) — NaN rows and
+    columns for parameters not determined, zeros for ``fixed`` ones; None when no
+    regression was made (a constant coefficient, a failed application); diagnostics:
+    numbers about the fit;
     bands: output -> (min, max) of the bias measured(smoothed) − fitted law, in the law's
     band order; coulomb: mean/min/max of the smoothed coefficient-of-friction column;
     trace: {"time" (T,), "measured": {output: (T,)}, "simulated": {output: (T,)}}
@@ -246,7 +251,7 @@ class ApplicationFit:
     coulomb: dict = field(default_factory=dict)
     trace: dict | None = None
     strategy: str = ""
-    covariance: dict | None = None
+    covariance: np.ndarray | None = field(default=None, repr=False)
     _refitter: object = field(default=None, repr=False)
 
     def corners(self) -> np.ndarray:

@@ -11,15 +11,15 @@ Thresholded ridge (:class:`~.sparse.SparseRegression`) can be passed instead; on
 degree-3 libraries of slowly varying states its start, the full least-squares solution, is
 dominated by near-collinear columns and it returns an empty or spurious support.
 The library is built from the law's states and its input
-features: the law's definitions that use only inputs (e.g. the friction power
-``r = F_n*v_r``; absolute values dropped under the sliding assumption), or the inputs
+features: the law's definitions that use only inputs (e.g. the load-speed
+product ``r = F_n*v_r``; absolute values dropped under the sliding assumption), or the inputs
 themselves when the law defines none. Every monomial of total degree <= ``degree`` is a
 candidate (two states and one feature: 20 terms at degree 3).
 
 The terms found are compared with the law's own structure (the known-structure library
 mapped onto the same variables): ``matches_law`` is True when every rate's support is
 exactly the law's. Discovery needs records whose inputs vary (e.g. stop brakings, where
-the speed and so the friction power fall); on a held set point the library columns are
+the speed and so the load-speed product fall); on a held set point the library columns are
 collinear and the eq. (21) penalty returns a small or empty support rather than a spurious
 one.
 """

@@ -29,7 +29,7 @@ from . import library as _library
 from .base import Estimator, downsample
 from .gauss_newton import correlation_time
 
-__all__ = ["EquationError"]
+__all__ = ["EquationError", "ShiftedRefit", "BatchRefit"]
 
 
 @dataclass
@@ -52,10 +52,7 @@ class ShiftedRefit:
 
     def __call__(self, shifts: np.ndarray) -> np.ndarray:
         lib = self.library
-        n_states = len(lib.states)
-        d = np.zeros((shifts.shape[0], n_states))
-        for b, j in enumerate(self.state_of_band[:shifts.shape[1]]):
-            d[:, j] = shifts[:, b]
+        d = _shift_rows(self, shifts)
         coefs = []
         for G, h, terms, nb in zip(self.grams, self.moments, self.expansions, self.n_basis):
             C = _library.shift_matrix(terms, nb, d)               # (K, nb, k)
@@ -69,6 +66,69 @@ class ShiftedRefit:
         out = lib.to_parameters(coefs)
         if self.blocked:
             out[:, list(self.blocked)] = np.nan
+        return out
+
+
+def _shift_rows(refit: ShiftedRefit, shifts: np.ndarray) -> np.ndarray:
+    """Band-order shifts (K, d) -> state-order shifts (K, n_states)."""
+    d = np.zeros((shifts.shape[0], len(refit.library.states)))
+    for b, j in enumerate(refit.state_of_band[:shifts.shape[1]]):
+        if j >= 0:
+            d[:, j] = shifts[:, b]
+    return d
+
+
+class BatchRefit:
+    """:meth:`ApplicationFit.refit` for many equation-error fits in one vectorised solve.
+
+    ``BatchRefit(fits)`` stacks the stored regression statistics of the fits of one law
+    (same library) once; ``batch(apps, shifts)`` with ``apps`` (K,) int indices into
+    ``fits`` and ``shifts`` (K, d) rows in the law's band order returns (K, n_params) in the
+    order of the fits' ``params``, equal to ``fits[apps[i]].refit(shifts[i])`` row by row
+    (to rounding: the same normal equations, multiplied in another order). Rows of fits
+    without equation-error refit statistics (failed, other strategies) are NaN.
+    """
+
+    def __init__(self, fits: list):
+        refits = [getattr(f, "_refitter", None) for f in fits]
+        self.have = np.array([isinstance(r, ShiftedRefit) for r in refits], dtype=bool)
+        self.n_params = len(fits[0].params) if fits else 0
+        self.first = next((r for r, h in zip(refits, self.have) if h), None)
+        self.rates = []
+        if self.first is None:
+            return
+        stats = [r if h else None for r, h in zip(refits, self.have)]
+        for j, (terms, nb) in enumerate(zip(self.first.expansions, self.first.n_basis)):
+            G = np.stack([st.grams[j] if st else np.eye(nb) for st in stats])
+            h = np.stack([st.moments[j] if st else np.zeros(nb) for st in stats])
+            self.rates.append((terms, nb, G, h))
+        self.rcond = np.array([max(st.rcond ** 2, 1e-15) if st else 1e-15 for st in stats])
+        self.blocked = np.zeros((len(fits), self.n_params), dtype=bool)
+        for i, st in enumerate(stats):
+            if st is None:
+                self.blocked[i] = True
+            elif st.blocked:
+                self.blocked[i, list(st.blocked)] = True
+
+    def __call__(self, apps, shifts) -> np.ndarray:
+        apps = np.asarray(apps, dtype=np.int64).ravel()
+        shifts = np.atleast_2d(np.asarray(shifts, dtype=np.float64))
+        if self.first is None:
+            return np.full((apps.size, self.n_params), np.nan)
+        d = _shift_rows(self.first, shifts)
+        coefs = []
+        for terms, nb, G, h in self.rates:
+            C = _library.shift_matrix(terms, nb, d)               # (K, nb, k)
+            Ct = C.transpose(0, 2, 1)
+            A = Ct @ G[apps] @ C
+            rhs = (Ct @ h[apps][:, :, None])[:, :, 0]
+            scale = np.sqrt(np.einsum("kii->ki", A))
+            scale = np.where(scale > 0, scale, 1.0)
+            An = A / scale[:, :, None] / scale[:, None, :]
+            inv = np.linalg.pinv(An, rcond=self.rcond[apps], hermitian=True)
+            coefs.append((inv @ (rhs / scale)[:, :, None])[:, :, 0] / scale)
+        out = self.first.library.to_parameters(coefs)
+        out[self.blocked[apps]] = np.nan
         return out
 
 
@@ -166,8 +226,9 @@ class EquationError(Estimator):
         self.params_ = dict(zip(lib.parameters, raw.tolist()))
         self.status_ = "non-identifiable" if blocked else "ok"
         self.reason_ = "; ".join(reasons)
-        ok = [i for i in range(len(lib.parameters)) if i not in blocked]
-        self.covariance_ = {"names": [lib.parameters[i] for i in ok], "matrix": full_cov[np.ix_(ok, ok)]}
+        full_cov[blocked, :] = np.nan
+        full_cov[:, blocked] = np.nan
+        self.covariance_ = full_cov
         self._simulate_and_band(values, inputs, signals)
         self._refitter = self._refit_data(values, derivs, rows, tuple(blocked))
         self.values_, self.inputs_ = values, inputs

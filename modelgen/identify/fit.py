@@ -35,10 +35,11 @@ import numpy as np
 
 from ..errors import UserError
 from .base import ApplicationFit, Estimator, FitOptions, PreparedLaw, Signals, failed, prepare
-from .equation_error import EquationError
+from .equation_error import BatchRefit, EquationError
 from .least_squares import AlgebraicLeastSquares, OutputError
 
-__all__ = ["FitOptions", "PreparedLaw", "ApplicationFit", "Estimator", "prepare", "choose_strategy", "estimate",
+__all__ = ["FitOptions", "PreparedLaw", "ApplicationFit", "BatchRefit", "Estimator", "prepare", "choose_strategy",
+           "estimate",
            "fit_application", "fit_procedure", "parameter_rows", "STRATEGIES"]
 
 STRATEGIES = {"equation-error": EquationError, "algebraic": AlgebraicLeastSquares, "output-error": OutputError}
@@ -243,9 +244,8 @@ def parameter_rows(fits: list[ApplicationFit]) -> list[dict]:
                "reason": f.reason}
         row.update(f.params)
         if f.covariance is not None:
-            matrix = np.asarray(f.covariance["matrix"])
-            for i, name in enumerate(f.covariance["names"]):
-                row[f"se_{name}"] = float(np.sqrt(max(matrix[i, i], 0.0)))
+            for name, var in zip(f.params, np.diag(np.asarray(f.covariance))):
+                row[f"se_{name}"] = float(np.sqrt(var)) if var >= 0 else float("nan")
         row.update({"mu_mean": f.coulomb.get("mu_mean", np.nan), "mu_min": f.coulomb.get("mu_min", np.nan),
                     "mu_max": f.coulomb.get("mu_max", np.nan)})
         for name in bands:

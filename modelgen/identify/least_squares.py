@@ -138,9 +138,9 @@ class _LeastSquares(Estimator):
             parts[-1] += "; the inputs or states do not vary enough within the application"
         for i in blocked:
             values[free[i]] = float("nan")
-        keep = [i for i in range(len(free)) if i not in blocked]
         self.params_ = values
-        self.covariance_ = {"names": [free[i] for i in keep], "matrix": cov[np.ix_(keep, keep)]}
+        self.covariance_ = _embed(cov, [law.params.index(n) for n in free], len(law.params),
+                                  [law.params.index(free[i]) for i in blocked])
         self.status_ = "non-identifiable" if blocked else "ok"
         self.reason_ = "; ".join(parts)
         return True
@@ -167,6 +167,16 @@ class _LeastSquares(Estimator):
             if np.isfinite(sol.cost):
                 out[k] = self.transform_.full(sol.theta[:len(self.transform_.names)])
         return out
+
+
+def _embed(cov: np.ndarray, index: list, n: int, blocked: list) -> np.ndarray:
+    """(n, n) covariance in the law's parameter order from the free parameters' (k, k):
+    zeros for parameters not fitted (fixed), NaN rows and columns for blocked ones."""
+    full = np.zeros((n, n))
+    full[np.ix_(index, index)] = cov
+    full[blocked, :] = np.nan
+    full[:, blocked] = np.nan
+    return full
 
 
 class ConstantRefit:
@@ -231,8 +241,6 @@ class AlgebraicLeastSquares(_LeastSquares):
         self.status_, self.reason_ = "ok", ""
         band = (stats["mu_min"] - mean, stats["mu_max"] - mean)
         self.bands_ = {output: band}
-        self.covariance_ = {"names": [law.coefficient],
-                            "matrix": np.array([[float(np.var(mu_s)) / max(signals.n, 1)]])}
         idx = downsample(signals.n, self.options.trace_points) if self.options.trace_points else None
         if idx is not None:
             self.trace_ = {"time": signals.time[idx], "measured": {output: mu_s[idx]},

@@ -11,7 +11,7 @@ Two libraries, one interface (:class:`Library`):
   alpha*gamma*T_p`` and ``T_p' = delta*T0 - delta*T_p + delta*epsilon*r`` give
   ``alpha = -c[mu*r]``, ``beta = c[mu]/c[mu*r]``, ...).
 * :func:`polynomial` — every monomial of total degree <= ``degree`` in the states and
-  input features such as the friction power ``r = F_n*v_r`` (path 2 of the paper's Fig. 2:
+  input features such as the load-speed product ``r = F_n*v_r`` (path 2 of the paper's Fig. 2:
   discovery without expert knowledge); :mod:`.discovery` builds it from a law.
 
 A monomial is stored as an exponent vector over ``variables`` (states first, then
@@ -262,7 +262,7 @@ def polynomial(states, power, degree: int = 2) -> Library:
     """Full polynomial library: every monomial of degree <= ``degree`` in states and features.
 
     ``states``: the law's state names; ``power``: one input-feature name or a tuple of them
-    (e.g. the friction power ``r = F_n*v_r``), which the caller supplies as value columns.
+    (e.g. the load-speed product ``r = F_n*v_r``), which the caller supplies as value columns.
     One identical term set per state rate.
     """
     features = (power,) if isinstance(power, str) else tuple(power)

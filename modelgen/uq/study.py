@@ -42,6 +42,7 @@ MC_CHUNK = 20000
 class StudyOptions:
     """Settings of one study. ``alphas``: fuzzy levels (0 and 1 always added);
     ``n_boot``: bootstrap resamples; ``mc``: Monte Carlo samples per model (0 = off);
+    ``bootstrap_method``: resampling of the applications (:data:`.bootstrap.METHODS`);
     ``chunk_size``: applications per executor task; ``backend``: evaluator backend;
     ``example_application``: application shown in the bias figures (None = first usable)."""
 
@@ -50,6 +51,7 @@ class StudyOptions:
     seed: int = 0
     n_boot: int = 2000
     ci_level: float = 0.95
+    bootstrap_method: str = bootstrap.DEFAULT_METHOD
     mc: int = 0
     chunk_size: int = 16
     backend: str = "auto"
@@ -191,7 +193,7 @@ def _summarise(ms: ModelStudy, opts: StudyOptions) -> dict:
     interior = fuzzy.interior_more_extreme(g, ms.values[valid])
     boot = bootstrap.bootstrap_p_stable(
         {"nominal": ms.nominal, "min": ms.upper, "max": ms.lower},
-        n_boot=opts.n_boot, seed=opts.seed, level=opts.ci_level)
+        n_boot=opts.n_boot, seed=opts.seed, level=opts.ci_level, method=opts.bootstrap_method)
     meta = boot.pop("_meta")
     band = {}
     for output in ms.band_names():
@@ -226,7 +228,10 @@ def _summarise(ms: ModelStudy, opts: StudyOptions) -> dict:
                   "interior_more_extreme": [int(c) for c in interior],
                   "corners_are_extremes": bool(np.all(interior == 0)),
                   "points_per_application": len(g), "band_dimensions": g.dim},
-        "bootstrap": {"level": meta["level"], "n_boot": meta["n_boot"], **boot},
+        "bootstrap": {"level": meta["level"], "n_boot": meta["n_boot"], **boot,
+                      "method": meta["method"], "block_length": meta["block_length"],
+                      "lag1_autocorrelation": meta["lag1_autocorrelation"]["nominal"],
+                      "lag1_autocorrelation_indicator": meta["lag1_autocorrelation_indicator"]["nominal"]},
         "max_real": {"nominal": cdf.moments(ms.nominal), "min": cdf.moments(ms.lower),
                      "max": cdf.moments(ms.upper)},
         "band": band,
@@ -305,10 +310,11 @@ def _headline(summaries: dict) -> str:
     p, ci = r["p_stable"], r["bootstrap"]["nominal"]
     return (f"With the {r['label']} friction law, {100 * p['nominal']:.1f} % of the procedure's "
             f"{r['n_applications']} usable applications give a stable brake model "
-            f"({100 * (1 - p['nominal']):.1f} % a self-excited, potentially squealing one). The law's model "
-            f"error moves this between {100 * p['min']:.1f} % and {100 * p['max']:.1f} %; the finite number "
-            f"of applications adds a {100 * r['bootstrap']['level']:.0f} % confidence interval of "
-            f"{100 * ci['lo']:.1f} … {100 * ci['hi']:.1f} %.")
+            f"({100 * (1 - p['nominal']):.1f} % a self-excited, potentially squealing one) at the model's one "
+            f"operating point. The law's model error alone, all else fixed, spans {100 * p['min']:.1f} % to "
+            f"{100 * p['max']:.1f} %; the finite, serially correlated sequence of applications gives a "
+            f"{100 * r['bootstrap']['level']:.0f} % confidence interval of "
+            f"{100 * ci['lo']:.1f} … {100 * ci['hi']:.1f} % ({r['bootstrap']['method']} bootstrap).")
 
 
 def run_study(data: str | Path | None = None, columns: dict | None = None,
@@ -456,7 +462,8 @@ def _summary(summaries, path, synthetic, procedure, apps, scales, models, option
             "versions": _versions(),
             "seed": int(options.seed),
             "options": {"alphas": [float(a) for a in fuzzy.check_alphas(options.alphas)],
-                        "n_boot": options.n_boot, "ci_level": options.ci_level, "mc": options.mc,
+                        "n_boot": options.n_boot, "ci_level": options.ci_level,
+                        "bootstrap_method": options.bootstrap_method, "mc": options.mc,
                         "chunk_size": options.chunk_size, "backend": options.backend,
                         "fit": dict(options.fit_options or {})},
             "evaluators": {n: str(getattr(registry.evaluator(n, options.backend), "backend", options.backend))
@@ -485,7 +492,8 @@ def _scaling(apps, model, backend: str) -> dict:
             "description": f"the law's matched quantity {sim['text']} in the model is s times its tribometer "
                            f"value, s = q_model / q_ref = {point['q']:.4g} / {q_ref:.4g} = {s:.4g} (q_model at "
                            f"the steady state of {model.name} at its defaults, q_ref = median over applications "
-                           f"of the mean measured value); parameters in model units: {mapped}."}
+                           f"of the mean measured value); every application is evaluated at this one operating "
+                           f"point; parameters in model units: {mapped}."}
 
 
 def _mapped(name: str, exponents: dict) -> str:

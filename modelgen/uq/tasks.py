@@ -27,7 +27,8 @@ class AppRecord:
     mean/min/max of the smoothed measured coefficient of friction; ``bands``: bias band
     (lo, hi) per band output relative to the fitted law, in the law's band order;
     ``trace``: downsampled bias series {"time" s, output: bias} for the bias figures, or
-    None; ``strategy``: the identification strategy; ``covariance``: {"names", "matrix"}.
+    None; ``strategy``: the identification strategy; ``covariance``: (n_law, n_law) or None
+    (:class:`modelgen.identify.fit.ApplicationFit`).
     """
 
     model: str
@@ -40,7 +41,7 @@ class AppRecord:
     bands: dict = field(default_factory=dict)
     trace: dict | None = None
     strategy: str = ""
-    covariance: dict | None = None
+    covariance: np.ndarray | None = None
 
 
 def law_of(model):
