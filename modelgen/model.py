@@ -100,8 +100,19 @@ def resolve(name_or_path) -> Path:
 
 
 def load_model(name_or_path) -> Model:
-    """Load a shipped model by name (``"hoffmann_ostermeyer"``) or a model file by path."""
-    return Model(read_model(resolve(name_or_path)))
+    """Load a shipped model by name (``"hoffmann_ostermeyer"``) or a model file by path.
+
+    A model whose mechanics file has ``kind = "matrices"`` loads as a
+    :class:`modelgen.fe.model.FEModel` (finite-element matrices, sparse CEA).
+    """
+    path = resolve(name_or_path)
+    from .fe.spec import KIND, mechanics_kind
+
+    if mechanics_kind(path) == KIND:
+        from .fe.model import load_fe_model
+
+        return load_fe_model(path)
+    return Model(read_model(path))
 
 
 def cache_path(spec: ModelSpec) -> Path:

@@ -1,0 +1,398 @@
+"""Complex eigenvalue analysis (CEA) of a large sparse QEP in a region of the complex plane.
+
+Finds every eigenvalue ``λ`` of ``(λ² M + λ D + K) x = 0`` (real sparse n x n matrices;
+M may be singular, e.g. bordered by algebraic rows) with ``re_lo < Re λ < re_hi`` and
+``im_lo < Im λ < im_hi``.
+
+**Linearisation.** ``A z = λ B z`` with ``z = (x, λx)``, ``A = [[0, I], [-K, -D]]``,
+``B = diag(I, M)``. Shift-invert Arnoldi (ARPACK via :func:`scipy.sparse.linalg.eigs`)
+works on ``T = (A - σB)^{-1} B``, whose largest eigenvalues ``θ = 1/(λ - σ)`` are the λ
+nearest σ. ``T`` is applied through one sparse LU of the n x n matrix
+``P(σ) = σ²M + σD + K``: for ``w = (w1, w2)``,
+``x = -P(σ)^{-1} (M w2 + (D + σM) w1)``, ``T w = (x, w1 + σx)``. One complex LU
+(SuperLU, ordering ``MMD_AT_PLUS_A``, diagonal pivots preferred) per shift; the pattern
+of ``P`` is assembled once per parameter set and reused by every shift.
+
+**Shifts and coverage.** The k eigenvalues returned at σ are the k nearest, so every
+eigenvalue in the open disc of radius ρ = (distance of the farthest one) has been found:
+that disc is the shift's *trusted disc*. Shifts are added until the trusted discs cover
+the region, tested exactly by :mod:`modelgen.fe.coverage`. The matrices are real, so
+eigenvalues come in conjugate pairs: only the part of the region mirrored into
+``Im λ >= 0`` is covered and the conjugates are added. Tall regions (a frequency band)
+get shifts on their centre line, placed upward from the lowest uncovered point at 0.8
+of the half-height the previous discs covered; other regions get shifts at the
+uncovered points themselves. A shift whose successor would land on it is re-solved
+with twice as many eigenvalues instead. Work is bounded by ``max_shifts`` and
+``max_per_shift``; an incomplete cover is reported (``complete`` False, ``coverage`` the
+covered area fraction), never hidden.
+
+**Filters.** Infinite eigenvalues (``θ`` = 0; singular M) never enter: they are not the
+largest ``θ`` and they fall outside any finite region. Every returned pair is checked
+by its backward error for the QEP (Tisseur 2000)
+``η = ‖P(λ)x‖ / ((|λ|²‖M‖ + |λ|‖D‖ + ‖K‖) ‖x‖)`` (Frobenius matrix norms, 2-norm
+vectors; x the better of the two blocks of z); pairs with ``η > residual_tol`` (default
+1e-8) are dropped as spurious and counted. An eigenvalue found by several shifts is kept
+once (the copy with the smallest η; within a cluster closer than 1e-7 relative, as many
+copies as a single shift found).
+
+Small problems (linearisation of size ``<= dense_below``) are solved densely (QZ, all
+eigenvalues), with the same region and residual filters.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse as sp
+import scipy.sparse.linalg as sla
+
+from ..errors import UserError
+from . import coverage
+
+CLUSTER_TOLERANCE = 1e-7
+
+
+@dataclass(frozen=True)
+class CEAOptions:
+    """Knobs of the region solver (defaults suit FE brake models of 10^3-10^5 DOF).
+
+    ``per_shift``: eigenvalues requested per shift (k); ``krylov``: Arnoldi basis size
+    (ncv; default ``max(2k + 1, 40)``); ``tol``: ARPACK relative tolerance;
+    ``max_shifts``: shift budget per parameter set; ``max_per_shift``: upper bound for k
+    when a shift is re-solved; ``residual_tol``: backward-error filter; ``dense_below``:
+    largest linearisation solved densely; ``seed``: start vector (results are reproducible).
+    """
+
+    per_shift: int = 24
+    krylov: int | None = None
+    tol: float = 1e-12
+    max_shifts: int = 40
+    max_per_shift: int = 200
+    residual_tol: float = 1e-8
+    dense_below: int = 400
+    maxiter: int = 3000
+    permc_spec: str = "MMD_AT_PLUS_A"
+    pivot_threshold: float = 0.1
+    seed: int = 0
+
+    def __post_init__(self):
+        checks = (("per_shift", self.per_shift >= 1), ("max_shifts", self.max_shifts >= 1),
+                  ("tol", self.tol >= 0), ("residual_tol", self.residual_tol > 0),
+                  ("max_per_shift", self.max_per_shift >= self.per_shift), ("dense_below", self.dense_below >= 0),
+                  ("krylov", self.krylov is None or self.krylov > self.per_shift + 1))
+        for name, ok in checks:
+            if not ok:
+                raise UserError(f"CEA option {name}={getattr(self, name)!r} is out of range", source="options")
+
+
+@dataclass
+class CEAResult:
+    """Eigenvalues of one parameter set in the region, with what it took to find them.
+
+    ``eigenvalues`` complex (m,), descending real part; ``vectors`` (n, m) unit 2-norm
+    eigenvectors of the QEP (only when requested); ``residuals`` (m,) backward errors;
+    ``shifts`` complex (s,), ``radii`` (s,) trusted-disc radii (0: ARPACK did not
+    converge there); ``coverage`` area fraction of the region covered; ``complete`` the
+    exact cover test; ``rejected`` pairs dropped by the residual filter.
+    """
+
+    eigenvalues: np.ndarray
+    residuals: np.ndarray
+    vectors: np.ndarray | None = None
+    shifts: np.ndarray = field(default_factory=lambda: np.empty(0, complex))
+    radii: np.ndarray = field(default_factory=lambda: np.empty(0))
+    coverage: float = 1.0
+    complete: bool = True
+    rejected: int = 0
+    factorizations: int = 0
+    solves: int = 0
+    seconds: float = 0.0
+    method: str = "arnoldi"
+    reason: str = ""
+
+
+def upper_cover(region) -> tuple[float, float, float, float]:
+    """The rectangle in ``Im >= 0`` whose eigenvalues and their conjugates hold every
+    eigenvalue of ``region`` (real matrices: the spectrum is symmetric about the real axis)."""
+    re_lo, re_hi, im_lo, im_hi = region
+    if im_lo >= 0:
+        return re_lo, re_hi, im_lo, im_hi
+    if im_hi <= 0:
+        return re_lo, re_hi, -im_hi, -im_lo
+    return re_lo, re_hi, 0.0, max(im_hi, -im_lo)
+
+
+def in_region(lam: np.ndarray, region) -> np.ndarray:
+    re_lo, re_hi, im_lo, im_hi = region
+    return (lam.real > re_lo) & (lam.real < re_hi) & (lam.imag > im_lo) & (lam.imag < im_hi)
+
+
+def _in_cover(lam: np.ndarray, rect) -> np.ndarray:
+    """Like :func:`in_region` for the upper cover, with the lower Im bound closed (real eigenvalues)."""
+    re_lo, re_hi, im_lo, im_hi = rect
+    slack = 1e-12 * np.maximum(np.abs(lam), 1.0)
+    return (lam.real > re_lo) & (lam.real < re_hi) & (lam.imag >= im_lo - slack) & (lam.imag < im_hi)
+
+
+def sort_descending(lam: np.ndarray) -> np.ndarray:
+    """Order of ``lam`` by descending real part, then descending imaginary part."""
+    return np.lexsort((-lam.imag, -lam.real))
+
+
+class _Pencil:
+    """``P(λ) = λ²M + λD + K`` on the union pattern of M, D, K (CSC), assembled per λ."""
+
+    def __init__(self, M, D, K):
+        self.M, self.D, self.K = (sp.csr_matrix(X) for X in (M, D, K))
+        self.n = self.M.shape[0]
+        union = (abs(self.M) + abs(self.D) + abs(self.K)).tocsc()
+        union.sort_indices()
+        self.pattern = union
+        self.parts = [self._aligned(sp.csc_matrix(X)) for X in (self.M, self.D, self.K)]
+        self.norms = [float(np.sqrt(np.sum(X.data ** 2))) for X in (self.M, self.D, self.K)]
+
+    def _aligned(self, X) -> np.ndarray:
+        """X's entries on the union pattern (zeros where X has none)."""
+        X = X.tocoo()
+        key = X.col.astype(np.int64) * self.n + X.row
+        union = self.pattern.tocoo()
+        ukey = union.col.astype(np.int64) * self.n + union.row
+        order = np.argsort(ukey)
+        data = np.zeros(ukey.size)
+        np.add.at(data, order[np.searchsorted(ukey[order], key)], X.data)
+        # union.tocoo() of a sorted CSC enumerates entries in CSC data order
+        return data
+
+    def at(self, sigma: complex) -> sp.csc_matrix:
+        m, d, k = self.parts
+        data = (sigma * sigma) * m + sigma * d + k
+        return sp.csc_matrix((data, self.pattern.indices, self.pattern.indptr), shape=self.pattern.shape)
+
+    def residuals(self, lam: np.ndarray, X: np.ndarray) -> np.ndarray:
+        """Backward errors η of the pairs (lam[j], X[:, j])."""
+        if lam.size == 0:
+            return np.empty(0)
+        R = (self.M @ X) * lam ** 2 + (self.D @ X) * lam + self.K @ X
+        nm, nd, nk = self.norms
+        scale = (np.abs(lam) ** 2 * nm + np.abs(lam) * nd + nk) * np.linalg.norm(X, axis=0)
+        with np.errstate(all="ignore"):
+            return np.linalg.norm(R, axis=0) / scale
+
+
+@dataclass
+class _Shift:
+    sigma: complex
+    k: int
+    lam: np.ndarray
+    X: np.ndarray
+    eta: np.ndarray
+    radius: float
+    solves: int
+    rejected: int
+
+
+def solve_region(M, D, K, region, options: CEAOptions | None = None, vectors: bool = False) -> CEAResult:
+    """Every eigenvalue of the QEP in ``region`` (see module doc); ``vectors``: keep eigenvectors."""
+    options = options or CEAOptions()
+    started = time.perf_counter()
+    pencil = _Pencil(M, D, K)
+    if 2 * pencil.n <= options.dense_below:
+        result = _dense(pencil, region, options, vectors)
+    else:
+        result = _arnoldi(pencil, region, options, vectors)
+    result.seconds = time.perf_counter() - started
+    return result
+
+
+# --------------------------------------------------------------------------- dense path
+
+
+def _dense(pencil: _Pencil, region, options: CEAOptions, vectors: bool) -> CEAResult:
+    n = pencil.n
+    M, D, K = (X.toarray() for X in (pencil.M, pencil.D, pencil.K))
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-K, -D]])
+    B = np.block([[np.eye(n), np.zeros((n, n))], [np.zeros((n, n)), M]])
+    alpha_beta, Z = scipy.linalg.eig(A, B, homogeneous_eigvals=True)
+    alpha, beta = alpha_beta
+    finite = np.abs(beta) > 1e-13 * np.abs(alpha)
+    with np.errstate(all="ignore"):
+        lam = np.where(finite, alpha / np.where(finite, beta, 1.0), np.inf)
+    keep = finite & _in_cover(np.where(finite, lam, 0), upper_cover(region))
+    lam, Z = lam[keep], Z[:, keep]
+    X, eta = _best_block(pencil, lam, Z)
+    good = eta <= options.residual_tol
+    lam, X, eta = _mirror(lam[good], X[:, good], eta[good], region)
+    order = sort_descending(lam)
+    return CEAResult(lam[order], eta[order], X[:, order] if vectors else None,
+                     method="dense", rejected=int((~good).sum()), factorizations=0, solves=0)
+
+
+def _best_block(pencil: _Pencil, lam: np.ndarray, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvector x of the QEP from z = (x, λx): the block with the smaller backward error, unit norm."""
+    n = pencil.n
+    top = Z[:n]
+    with np.errstate(all="ignore"):
+        bottom = Z[n:] / np.where(lam == 0, 1.0, lam)
+    top = top / np.maximum(np.linalg.norm(top, axis=0), 1e-300)
+    bottom = bottom / np.maximum(np.linalg.norm(bottom, axis=0), 1e-300)
+    eta_top, eta_bottom = pencil.residuals(lam, top), pencil.residuals(lam, bottom)
+    use_bottom = np.nan_to_num(eta_bottom, nan=np.inf) < np.nan_to_num(eta_top, nan=np.inf)
+    X = np.where(use_bottom[None, :], bottom, top)
+    eta = np.where(use_bottom, eta_bottom, eta_top)
+    return X, np.nan_to_num(eta, nan=np.inf)
+
+
+# --------------------------------------------------------------------------- Arnoldi path
+
+
+def _shift_solve(pencil: _Pencil, sigma: complex, k: int, options: CEAOptions) -> _Shift:
+    n = pencil.n
+    lu = sla.splu(pencil.at(sigma), permc_spec=options.permc_spec, diag_pivot_thresh=options.pivot_threshold,
+                  options={"SymmetricMode": options.pivot_threshold < 1.0})
+    d_sigma = (pencil.D + sigma * pencil.M).tocsr()
+    M = pencil.M
+    count = [0]
+
+    def apply(w):
+        w = np.asarray(w).reshape(-1)
+        count[0] += 1
+        x = -lu.solve(M @ w[n:] + d_sigma @ w[:n])
+        return np.concatenate([x, w[:n] + sigma * x])
+
+    size = 2 * n
+    k = min(k, size - 2)
+    ncv = min(options.krylov or max(2 * k + 1, 40), size - 1)
+    rng = np.random.default_rng(options.seed)
+    v0 = rng.standard_normal(size) + 1j * rng.standard_normal(size)
+    operator = sla.LinearOperator((size, size), matvec=apply, dtype=complex)
+    converged = True
+    try:
+        theta, Z = sla.eigs(operator, k=k, which="LM", ncv=ncv, tol=options.tol, maxiter=options.maxiter, v0=v0)
+    except sla.ArpackNoConvergence as exc:
+        theta, Z, converged = exc.eigenvalues, exc.eigenvectors, False
+    scale = np.max(np.abs(theta), initial=0.0)
+    finite = np.abs(theta) > 1e-14 * scale if scale > 0 else np.zeros(theta.shape, dtype=bool)
+    lam = sigma + 1.0 / theta[finite]
+    X, eta = _best_block(pencil, lam, Z[:, finite])
+    good = eta <= options.residual_tol
+    distance = np.abs(lam - sigma)
+    if not converged:
+        radius = 0.0
+    elif not finite.all():
+        radius = np.inf  # fewer finite eigenvalues than k: all of them were found
+    elif not good.all():
+        radius = float(distance[~good].min())
+    else:
+        radius = float(distance.max(initial=0.0))
+    return _Shift(sigma, k, lam[good], X[:, good], eta[good], radius, count[0], int((~good).sum()))
+
+
+def _arnoldi(pencil: _Pencil, region, options: CEAOptions, vectors: bool) -> CEAResult:
+    rect = upper_cover(region)
+    x0, x1, y0, y1 = rect
+    width, height = x1 - x0, y1 - y0
+    centre_re = 0.5 * (x0 + x1)
+    tall = height >= 2 * width
+    shifts: list[_Shift] = []
+    factorizations = 0
+    sigma, k = complex(centre_re, y0 + 0.5 * min(width, height)), options.per_shift
+    while True:
+        shift = _shift_solve(pencil, sigma, k, options)
+        factorizations += 1
+        shifts = [s for s in shifts if s.sigma != sigma] + [shift]
+        centres = np.array([s.sigma for s in shifts])
+        radii = np.array([min(s.radius, 1e300) for s in shifts])
+        gaps = coverage.uncovered_points(rect, centres, radii)
+        if not gaps or factorizations >= options.max_shifts:
+            break
+        sigma, k = _next_shift(gaps, shifts, rect, centre_re, tall, options)
+        if sigma is None:
+            break
+    lam, X, eta = _merge(shifts)
+    lam, X, eta = _mirror(lam, X, eta, region)
+    order = sort_descending(lam)
+    return CEAResult(lam[order], eta[order], X[:, order] if vectors else None, centres, radii,
+                     coverage.covered_fraction(rect, centres, radii), not gaps,
+                     sum(s.rejected for s in shifts), factorizations, sum(s.solves for s in shifts),
+                     reason="" if not gaps else f"region not covered after {factorizations} shifts")
+
+
+def _band_gap(rect, shifts) -> tuple[float, float] | None:
+    """Lowest interval of Im values whose full-width horizontal segment lies in no single disc."""
+    x0, x1, y0, y1 = rect
+    spans = []
+    for s in shifts:
+        half = max(abs(x0 - s.sigma.real), abs(x1 - s.sigma.real))
+        if s.radius > half:
+            reach = np.sqrt(min(s.radius, 1e300) ** 2 - half ** 2) if np.isfinite(s.radius) else np.inf
+            spans.append((s.sigma.imag - reach, s.sigma.imag + reach))
+    low = y0
+    for a, b in sorted(spans):
+        if a > low:
+            return low, min(a, y1)
+        low = max(low, b)
+        if low >= y1:
+            return None
+    return (low, y1) if low < y1 else None
+
+
+def _next_shift(gaps, shifts, rect, centre_re, tall, options):
+    """The next shift and its k (see module doc); ``(None, None)`` when the budget is spent."""
+    x0, x1, y0, y1 = rect
+    resolved = [s.radius for s in shifts if 0 < s.radius < np.inf]
+    predicted = float(np.median(resolved)) if resolved else 0.25 * max(x1 - x0, y1 - y0)
+    half = 0.5 * (x1 - x0)
+    band = _band_gap(rect, shifts) if tall else None
+    if band is not None and predicted > 1.05 * half:
+        reach = np.sqrt(predicted ** 2 - half ** 2)
+        low, high = band
+        sigma = complex(centre_re, low + min(0.8 * reach, 0.5 * (high - low)))
+    else:
+        key = (lambda p: (p.imag, p.real)) if tall else (lambda p: (p.real, p.imag))
+        sigma = min(gaps, key=key)
+    nearest = min(shifts, key=lambda s: abs(s.sigma - sigma))
+    if nearest.radius == 0 or abs(nearest.sigma - sigma) < 0.1 * nearest.radius:
+        if nearest.k >= options.max_per_shift:
+            return None, None
+        return nearest.sigma, min(2 * nearest.k, options.max_per_shift)
+    return sigma, options.per_shift
+
+
+def _merge(shifts: list[_Shift]):
+    """Union of the shifts' eigenpairs with duplicates removed (see module doc)."""
+    if not shifts:
+        return np.empty(0, complex), np.empty((0, 0), complex), np.empty(0)
+    lam = np.concatenate([s.lam for s in shifts])
+    X = np.concatenate([s.X for s in shifts], axis=1)
+    eta = np.concatenate([s.eta for s in shifts])
+    source = np.concatenate([np.full(s.lam.size, j) for j, s in enumerate(shifts)])
+    order = np.argsort(eta, kind="stable")
+    keep, taken = [], np.zeros(lam.size, dtype=bool)
+    for i in order:
+        if taken[i]:
+            continue
+        cluster = np.flatnonzero(np.abs(lam - lam[i]) <= CLUSTER_TOLERANCE * max(abs(lam[i]), 1.0))
+        cluster = cluster[~taken[cluster]]
+        multiplicity = np.bincount(source[cluster]).max()
+        best = cluster[np.argsort(eta[cluster], kind="stable")][:multiplicity]
+        keep.extend(best.tolist())
+        taken[cluster] = True
+    keep = np.array(sorted(keep), dtype=int)
+    return lam[keep], X[:, keep], eta[keep]
+
+
+def _mirror(lam, X, eta, region):
+    """Eigenvalues of ``region`` from those found in ``Im >= 0``: each λ and conj(λ)."""
+    real = np.abs(lam.imag) <= 1e-12 * np.maximum(np.abs(lam), 1.0)
+    upper = real | (lam.imag > 0)  # shifts near the real axis also return the lower conjugates
+    lam, X, eta, real = lam[upper], X[:, upper], eta[upper], real[upper]
+    lam = np.where(real, lam.real + 0j, lam)
+    mirrored = ~real
+    all_lam = np.concatenate([lam, np.conj(lam[mirrored])])
+    all_X = np.concatenate([X, np.conj(X[:, mirrored])], axis=1)
+    all_eta = np.concatenate([eta, eta[mirrored]])
+    inside = in_region(all_lam, region)
+    return all_lam[inside], all_X[:, inside], all_eta[inside]

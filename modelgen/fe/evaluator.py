@@ -1,0 +1,126 @@
+"""The sparse evaluator of a matrix model: full complex eigenvalue analysis per parameter set.
+
+``model.evaluator(backend="sparse")`` (``"auto"`` for matrix models) returns a
+:class:`SparseEvaluator` with the evaluator API of the other backends, adapted to a
+region of the complex plane (a QEP of thousands of DOF has thousands of eigenvalues;
+the analysis asks for those in a frequency band)::
+
+    ev.parameter_names, ev.parameters         # names, defaults
+    ev.eigenvalues(params, region=None)       # list (N) of complex 1-D arrays, descending Re
+    ev.max_real(params, region=None)          # float (N,)
+    ev.solve(params, region=None, ...)        # list (N) of CEAResult (shifts, coverage, ...)
+    ev.matrices(params)                       # (M, D, K): lists (N) of sparse matrices
+    ev.equilibrium(params)                    # operating point: name -> (N,)
+    ev.validity(params)                       # (valid bool (N,), reason str (N,))
+
+``region = (re_lo, re_hi, im_lo, im_hi)`` in 1/s and rad/s (``Im λ = 2π f``); None uses the
+model file's ``[analysis] region``. An invalid set (operating point not found, a validity
+condition violated) gives ``[nan]`` eigenvalues and NaN max Re, with its reason in
+:meth:`validity`. A region without eigenvalues gives an empty array and max Re ``-inf``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import UserError
+from ..parameters import broadcast
+from .cea import CEAOptions, CEAResult, solve_region
+from .spec import check_region
+
+
+def resolve_region(region, default):
+    """The region to analyse: the argument, else the model file's, else a one-line error."""
+    if region is None:
+        if default is None:
+            raise UserError("give region=(re_lo, re_hi, im_lo, im_hi) (1/s, rad/s) or declare "
+                            "[analysis] region in the model file", source="region")
+        return default
+    return check_region(region)
+
+
+class SparseEvaluator:
+    """Full CEA of one matrix model (see module doc)."""
+
+    backend = "sparse"
+
+    def __init__(self, model, options: CEAOptions | None = None):
+        self.model = model
+        self.system = model.system
+        self.options = options or CEAOptions()
+        self.parameter_names = tuple(model.parameters)
+        self.parameters = dict(model.parameters)
+        self.defaults = self.parameters
+        self.region = model.region
+
+    def __repr__(self):
+        return f"<modelgen evaluator {self.model.name!r} backend='sparse' n={self.system.size}>"
+
+    def _p(self, params) -> np.ndarray:
+        return broadcast(self.parameter_names, self.defaults, params)
+
+    def validity(self, params):
+        """``(valid bool (N,), reason str (N,))`` of the operating point."""
+        op = self.system.operating_point(self._p(params))
+        return op.valid, op.reason
+
+    def equilibrium(self, params) -> dict:
+        """Operating point: the coefficient, the contact values and the law's states, each (N,)."""
+        op = self.system.operating_point(self._p(params))
+        out = {self.model.spec.mechanics.coefficient: np.where(op.valid, op.mu, np.nan)}
+        for name, row in zip(self.system.scalars.contact_names, op.contact):
+            out[name] = np.where(op.valid, row, np.nan)
+        if op.law is not None:
+            for name, row in zip(self.system.law.state_names, op.law.states):
+                out[name] = np.where(op.valid, row, np.nan)
+        return out
+
+    def matrices(self, params):
+        """``(M, D, K)``: three lists of N sparse CSR matrices (None for invalid sets);
+        bordered by the friction law's rows when its coefficient is dynamic."""
+        per_set = self.system.matrices_at(self._p(params))
+        return tuple([None if mats is None else mats[j] for mats in per_set] for j in range(3))
+
+    def solve(self, params, region=None, vectors: bool = False, executor=None) -> list[CEAResult]:
+        """A :class:`~modelgen.fe.cea.CEAResult` per set. ``executor``: a
+        :class:`modelgen.uq.executor.Executor` spreading the sets over processes or Dask."""
+        region = resolve_region(region, self.region)
+        P = self._p(params)
+        if executor is not None and P.shape[1] > 1:
+            from .tasks import solve_chunk
+
+            tasks = [(str(self.model.path), P[:, i:i + 1], region, self.options, vectors)
+                     for i in range(P.shape[1])]
+            return [result for chunk in executor.map(solve_chunk, tasks) for result in chunk]
+        return self._solve(P, region, vectors)
+
+    def _solve(self, P: np.ndarray, region, vectors: bool) -> list[CEAResult]:
+        op = self.system.operating_point(P)
+        out = []
+        for i, mats in enumerate(self.system.matrices_at(P, op)):
+            if mats is None:
+                out.append(CEAResult(np.array([np.nan + 1j * np.nan]), np.array([np.nan]), coverage=0.0,
+                                     complete=False, method="invalid", reason=op.reason[i]))
+                continue
+            out.append(solve_region(*mats, region, self.options, vectors=vectors))
+        return out
+
+    def eigenvalues(self, params, region=None, executor=None) -> list[np.ndarray]:
+        """Eigenvalues in the region per set (list of complex 1-D arrays, descending real part)."""
+        return [r.eigenvalues for r in self.solve(params, region, executor=executor)]
+
+    def max_real(self, params, region=None, executor=None) -> np.ndarray:
+        """Largest real part in the region per set (N,): -inf without eigenvalues, NaN if invalid."""
+        return max_real_of(self.eigenvalues(params, region, executor))
+
+    def modes(self, params, region=None):
+        """Per set ``(freq_hz, damping_ratio)`` of the eigenvalues in the region."""
+        from ..codegen.numeric import modes
+
+        return [modes(lam) for lam in self.eigenvalues(params, region)]
+
+
+def max_real_of(eigenvalues: list[np.ndarray]) -> np.ndarray:
+    """Max real part per set: -inf for an empty array, NaN for an invalid set."""
+    return np.array([np.nan if lam.size and np.isnan(lam.real).any() else
+                     (float(lam.real.max()) if lam.size else -np.inf) for lam in eigenvalues])

@@ -1,0 +1,164 @@
+"""A friction law linearised at its steady state, for coupling with matrix mechanics.
+
+The law (a friction-law file, :class:`modelgen.spec.LawSpec`) has states ``s``, inputs
+``u`` (contact quantities such as ``F_n``, ``v_r``), parameters ``q``, rates
+``s' = f(s, u, q)`` and a coefficient ``mu = c(s, u, q)``. At steady sliding with
+inputs ``u0`` the states rest at ``s0`` with ``f(s0, u0, q) = 0``; the perturbations obey
+
+    δs' = A δs + B δu,        δmu = c_s·δs + c_u·δu,
+
+with ``A = ∂f/∂s``, ``B = ∂f/∂u``, ``c_s = ∂c/∂s``, ``c_u = ∂c/∂u`` at ``(s0, u0)``. All
+four come from sympy derivatives of the law's symbolic form (the same expressions the
+symbolic core builds its :class:`~modelgen.symbolic.FrictionLaw` from). Inputs with a
+declared condition ``Q > 0`` (in the mechanics or the law) are positive symbols, so
+``abs(F_n*v_r)`` is ``F_n*v_r`` on the sliding branch, as in :mod:`modelgen.symbolic`.
+
+The steady state is closed-form when sympy solves ``f = 0`` for ``s`` uniquely, else a
+batched Newton iteration from the solution of the rates linearised at ``s = 0``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+
+from .. import expressions
+from ..reference import _vector_function
+from ..spec import LawSpec
+from ..symbolic import FrictionLaw
+
+NEWTON_MAX_ITERATIONS = 60
+NEWTON_TOLERANCE = 1e-13
+
+
+@dataclass
+class LawPoint:
+    """The law at steady state for N sets: ``states`` (ns, N), ``coefficient`` (N,),
+    ``A`` (N, ns, ns), ``B`` (N, ns, nu), ``c_s`` (N, ns), ``c_u`` (N, nu), ``ok`` bool (N,)."""
+
+    states: np.ndarray
+    coefficient: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    c_s: np.ndarray
+    c_u: np.ndarray
+    ok: np.ndarray
+
+
+class LinearisedLaw:
+    """Numeric steady state and linearisation of one friction law (see module doc)."""
+
+    def __init__(self, law: LawSpec, positive_inputs=()):
+        self.spec = law
+        self.parameter_names = tuple(law.parameters)
+        self.input_names = tuple(law.inputs)
+        self.state_names = tuple(s.name for s in law.states)
+        q = tuple(sp.Symbol(name, real=True) for name in self.parameter_names)
+        u = tuple(sp.Symbol(name, positive=True) if name in positive_inputs else sp.Symbol(name, real=True)
+                  for name in self.input_names)
+        s = tuple(sp.Symbol(name, real=True) for name in self.state_names)
+        namespace = dict(zip(self.parameter_names, q))
+        namespace.update(zip(self.input_names, u))
+        namespace.update(zip(self.state_names, s))
+        definitions = {}
+        for name, quantity in law.definitions.items():
+            namespace[name] = definitions[name] = expressions.to_sympy(quantity.tree, namespace)
+        rates = sp.Matrix([expressions.to_sympy(state.rate, namespace) for state in law.states])
+        coefficient = expressions.to_sympy(law.coefficient, namespace)
+        self.symbolic = FrictionLaw(name=law.name, title=law.title, params=q, states=s, inputs=u,
+                                    rates=rates if s else sp.zeros(0, 1), coefficient=coefficient,
+                                    measured=dict(law.measured), definitions=definitions)
+        self.n_states, self.n_inputs = len(s), len(u)
+        args = list(q) + list(u) + list(s)
+        self._rates = _vector_function(list(rates), args)
+        self._rate_jacobian = _vector_function(list(rates.jacobian(s)) if s else [], args)
+        self._input_jacobian = _vector_function(list(rates.jacobian(u)) if s and u else [], args)
+        self._coefficient = _vector_function([coefficient], args)
+        self._c_s = _vector_function([sp.diff(coefficient, x) for x in s], args)
+        self._c_u = _vector_function([sp.diff(coefficient, x) for x in u], args)
+        self.closed_form = None
+        self._steady = None
+        self._guess = None
+        if s:
+            self._steady_state_functions(rates, q, u, s)
+        self._conditions = [(c.reason, _vector_function([expressions.to_sympy(c.tree, namespace)], args))
+                            for c in law.validity]
+
+    def _steady_state_functions(self, rates, q, u, s) -> None:
+        try:
+            solutions = sp.solve(list(rates), list(s), dict=True)
+        except (NotImplementedError, sp.PolynomialError):
+            solutions = []
+        if len(solutions) == 1 and set(solutions[0]) == set(s):
+            self.closed_form = {str(x): solutions[0][x] for x in s}
+            self._steady = _vector_function([solutions[0][x] for x in s], list(q) + list(u))
+            return
+        zero = dict.fromkeys(s, 0)
+        jacobian = rates.jacobian(s).subs(zero)
+        try:
+            step = jacobian.LUsolve(-rates.subs(zero))
+            if any(item.has(sp.nan, sp.zoo, sp.oo) for item in step):
+                raise ValueError
+        except (ValueError, ZeroDivisionError, sp.NonInvertibleMatrixError):
+            step = sp.zeros(len(s), 1)
+        self._guess = _vector_function(list(step), list(q) + list(u))
+
+    # ------------------------------------------------------------------ numeric
+
+    def steady_states(self, q: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(states (ns, N), converged bool (N,))`` at parameters ``q`` (nq, N), inputs ``u`` (nu, N)."""
+        n = q.shape[1] if q.size else u.shape[1]
+        if not self.n_states:
+            return np.empty((0, n)), np.ones(n, dtype=bool)
+        columns = list(q) + list(u)
+        if self._steady is not None:
+            states = self._steady(columns, n)
+            return states, np.all(np.isfinite(states), axis=0)
+        states = self._guess(columns, n)
+        converged = np.zeros(n, dtype=bool)
+        for _ in range(NEWTON_MAX_ITERATIONS):
+            every = columns + list(states)
+            residual = self._rates(every, n)
+            jacobian = self._rate_jacobian(every, n).reshape(self.n_states, self.n_states, n).transpose(2, 0, 1)
+            with np.errstate(all="ignore"):
+                try:
+                    step = np.linalg.solve(jacobian, -residual.T[..., None])[..., 0].T
+                except np.linalg.LinAlgError:
+                    step = np.full_like(states, np.nan)
+            states = states + step
+            scale = 1.0 + np.max(np.abs(states), axis=0)
+            converged = np.all(np.abs(step) <= NEWTON_TOLERANCE * scale, axis=0)
+            if converged.all():
+                break
+        states[:, ~converged] = np.nan
+        return states, converged
+
+    def at_steady_state(self, q: np.ndarray, u: np.ndarray) -> LawPoint:
+        """Steady state, coefficient and linearisation (:class:`LawPoint`) for N sets."""
+        n = q.shape[1] if q.size else u.shape[1]
+        states, ok = self.steady_states(q, u)
+        columns = list(q) + list(u) + list(states)
+        ns, nu = self.n_states, self.n_inputs
+        A = self._rate_jacobian(columns, n).reshape(ns, ns, n).transpose(2, 0, 1)
+        B = self._input_jacobian(columns, n).reshape(ns, nu, n).transpose(2, 0, 1) if ns and nu \
+            else np.zeros((n, ns, nu))
+        coefficient = self._coefficient(columns, n)[0]
+        c_s = self._c_s(columns, n).T
+        c_u = self._c_u(columns, n).T
+        ok &= np.isfinite(coefficient)
+        return LawPoint(states, coefficient, A, B, c_s, c_u, ok)
+
+    def coefficient(self, q: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The steady-state coefficient (N,) at inputs ``u`` (NaN where no steady state)."""
+        states, _ = self.steady_states(q, u)
+        n = states.shape[1]
+        return self._coefficient(list(q) + list(u) + list(states), n)[0]
+
+    def validity(self, q: np.ndarray, u: np.ndarray, states: np.ndarray) -> list[tuple[str, np.ndarray]]:
+        """``[(reason, holds bool (N,))]`` for the law's own validity conditions."""
+        n = states.shape[1]
+        columns = list(q) + list(u) + list(states)
+        return [(reason, fn(columns, n)[0] > 0) for reason, fn in self._conditions]
+

@@ -1,0 +1,62 @@
+"""A loaded matrix model: ``modelgen.load_model(path)`` for a model whose mechanics are matrices.
+
+:class:`FEModel` offers what :class:`modelgen.model.Model` offers (``name``, ``title``,
+``path``, ``spec``, ``parameters``, ``parameter_info``, ``law``, ``evaluator``) plus
+``system`` (the parametric QEP, :mod:`modelgen.fe.system`), ``region`` (the file's
+default region or None) and :meth:`reduced` (a POD-reduced evaluator).
+"""
+
+from __future__ import annotations
+
+from ..errors import UserError
+from .spec import FEModelSpec, read_fe_model
+
+BACKENDS = ("auto", "sparse")
+
+
+class FEModel:
+    """A composed model with matrix mechanics (see module doc)."""
+
+    kind = "matrices"
+
+    def __init__(self, spec: FEModelSpec):
+        from .system import MatrixSystem
+
+        self.spec = spec
+        self.name = spec.name
+        self.title = spec.title
+        self.path = spec.path
+        self.parameter_info = dict(spec.parameters)
+        self.parameters = {name: p.default for name, p in spec.parameters.items()}
+        self.system = MatrixSystem(spec)
+        self.region = spec.mechanics.region
+
+    def __repr__(self) -> str:
+        return f"FEModel({self.name!r}, {self.path}, n={self.system.n})"
+
+    @property
+    def law(self):
+        """The friction law (:class:`~modelgen.symbolic.FrictionLaw`)."""
+        return self.system.law.symbolic
+
+    def evaluator(self, backend: str = "auto", options=None):
+        """The sparse CEA evaluator (:class:`~modelgen.fe.evaluator.SparseEvaluator`);
+        ``options``: :class:`~modelgen.fe.cea.CEAOptions`."""
+        if backend not in BACKENDS:
+            raise UserError(f"backend {backend!r} is not available for matrix model {self.name!r} "
+                            f"(choose from {', '.join(BACKENDS)})", source="evaluator")
+        from .evaluator import SparseEvaluator
+
+        return SparseEvaluator(self, options)
+
+    def reduced(self, snapshots, region=None, **kwargs):
+        """A POD-reduced evaluator built from eigenvectors at the snapshot points
+        (:func:`modelgen.fe.reduce.reduce`)."""
+        from .reduce import reduce
+
+        return reduce(self, snapshots, region=region, **kwargs)
+
+
+def load_fe_model(path) -> FEModel:
+    """Load a composed model file whose mechanics file has ``kind = "matrices"``."""
+    return FEModel(read_fe_model(path))

@@ -1,0 +1,306 @@
+"""The parametric QEP of a matrix model: affine assembly, operating point and MAD augmentation.
+
+For N parameter sets this module computes
+
+1. the **operating point**: the friction coefficient ``mu0``, the contact values ``u0``
+   (``[contact.Q] value``) and the law's steady states ``s0``. With a Coulomb law
+   ``mu0`` is the law's coefficient; when the law's coefficient depends on the motion
+   (states or inputs), ``mu0 = c(s0(u0(mu0)), u0(mu0))`` is solved per set (secant
+   iteration on the scalar ``mu``; the contact values may depend on ``mu``);
+2. the **affine assembly** ``M = Σ c_k(p, mu0) M_k`` (likewise D, K; coefficients from
+   :mod:`modelgen.fe.scalars`), on the union sparsity pattern of the terms;
+3. the **MAD augmentation** (docs/fe.md): with the law linearised at steady state
+   (``δs' = A δs + B δu``, ``δmu = c_s·δs + c_u·δu``, :mod:`modelgen.fe.law`), the contact
+   perturbations ``δu = N x + S ẋ`` (rows: the law inputs' ``displacement`` and
+   ``velocity`` vectors) and the friction force per unit coefficient ``g``
+   (``[friction] force``), the coordinates ``X = (x, s, μ̃)`` carry the bordered QEP::
+
+       M_a = [[M, 0, 0], [0, 0, 0], [0, 0, 0]]
+       D_a = [[D, 0, 0], [-B S, I, 0], [-c_u S, 0, 0]]
+       K_a = [[K, 0, -g], [-B N, -A, 0], [-c_u N, -c_s, 1]]
+
+   The first block row is ``M ẍ + D ẋ + K x = g δmu`` (the structure's equation with the
+   friction force's coefficient perturbation on the right), the second the law's rates,
+   the last the algebraic definition of ``μ̃ = δmu``. Its finite eigenvalues are those of
+   the coupled linearisation (2n + n_states of them for a regular M); the algebraic row
+   adds infinite ones only. A law with a constant coefficient (Coulomb) needs no border.
+
+:class:`AffineBlocks` keeps every affine term separately, so the reduction can project
+each one once (:mod:`modelgen.fe.reduce`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import ModelFileError
+from .law import LinearisedLaw
+from .matrices import read_matrix, symmetry_defect
+from .scalars import ScalarFunctions
+from .spec import FEModelSpec, law_is_coupled
+
+FIXED_POINT_ITERATIONS = 60
+FIXED_POINT_TOLERANCE = 1e-14
+
+
+class AffineSum:
+    """``Σ_k c_k A_k`` over sparse matrices of one shape, on their union pattern (CSR)."""
+
+    def __init__(self, matrices: list[sp.csr_matrix], shape: tuple[int, int]):
+        self.shape = shape
+        self.n_terms = len(matrices)
+        if matrices:
+            union = sum(abs(A) for A in matrices).tocsr()
+        else:
+            union = sp.csr_matrix(shape)
+        union.sort_indices()
+        self.indptr, self.indices = union.indptr, union.indices
+        rows = np.repeat(np.arange(shape[0]), np.diff(union.indptr))
+        ukey = rows.astype(np.int64) * shape[1] + union.indices
+        self.data = np.zeros((self.n_terms, ukey.size))
+        for k, A in enumerate(matrices):
+            coo = A.tocoo()
+            key = coo.row.astype(np.int64) * shape[1] + coo.col
+            np.add.at(self.data[k], np.searchsorted(ukey, key), coo.data)
+        self.matrices = matrices
+
+    def assemble(self, coefficients: np.ndarray) -> sp.csr_matrix:
+        """The sum for one set of coefficients (n_terms,)."""
+        data = coefficients @ self.data if self.n_terms else np.zeros(0)
+        return sp.csr_matrix((data, self.indices, self.indptr), shape=self.shape)
+
+
+@dataclass
+class OperatingPoint:
+    """Steady sliding for N sets: ``mu`` (N,), ``contact`` (n_contact, N) in declaration
+    order, ``law`` (:class:`~modelgen.fe.law.LawPoint`, None for a Coulomb law),
+    ``valid`` bool (N,), ``reason`` str (N,) ("" where valid)."""
+
+    mu: np.ndarray
+    contact: np.ndarray
+    law: object
+    valid: np.ndarray
+    reason: np.ndarray
+
+
+class MatrixSystem:
+    """A matrix model's matrices, read and checked, and its parametric augmented QEP."""
+
+    def __init__(self, spec: FEModelSpec):
+        self.spec = spec
+        mech = spec.mechanics
+        self.parameter_names = tuple(spec.parameters)
+        index = {name: i for i, name in enumerate(self.parameter_names)}
+        self.mech_rows = np.array([index[name] for name in mech.parameters], dtype=int)
+        self.law_rows = np.array([index[name] for name in spec.law.parameters], dtype=int)
+        self.matrices = _read_all(mech)
+        self.n = _dimension(mech, self.matrices)
+        self.scalars = ScalarFunctions(mech)
+        self.coupled = bool(law_is_coupled(spec.law))
+        positive = {c.tree[1] for c in list(mech.validity) + list(spec.law.validity)
+                    if c.tree[0] == "name" and c.tree[1] in mech.contact}
+        self.law = LinearisedLaw(spec.law, positive)
+        self.input_rows = np.array([list(mech.contact).index(q) for q in spec.law.inputs], dtype=int)
+
+        trees, self.blocks = [], {}
+        for key in ("M", "D", "K"):
+            terms = mech.assembly[key].terms
+            self.blocks[key] = (AffineSum([self.matrices[m] for m in terms], (self.n, self.n)),
+                                slice(len(trees), len(trees) + len(terms)))
+            trees += list(terms.values())
+        self.vectors = {}
+        if self.coupled:
+            for q in spec.law.inputs:
+                for part in ("displacement", "velocity"):
+                    expression = getattr(mech.contact[q], part)
+                    terms = expression.terms if expression else {}
+                    self.vectors[(q, part)] = (_vectors(mech, terms, self.matrices, self.n, f"contact.{q}.{part}"),
+                                               slice(len(trees), len(trees) + len(terms)))
+                    trees += list(terms.values())
+            terms = mech.force.terms
+            self.vectors["force"] = (_vectors(mech, terms, self.matrices, self.n, "friction.force"),
+                                     slice(len(trees), len(trees) + len(terms)))
+            trees += list(terms.values())
+        self._coefficients = self.scalars.compile(trees) if trees else None
+        self.n_states = self.law.n_states
+        self.size = self.n + (self.n_states + 1 if self.coupled else 0)
+        self.n_finite = None  # 2n + n_states for a regular M; not computed here
+
+    # ------------------------------------------------------------------ operating point
+
+    def operating_point(self, P: np.ndarray) -> OperatingPoint:
+        """The steady sliding point for parameter sets ``P`` (n_params, N)."""
+        pm, q = P[self.mech_rows], P[self.law_rows]
+        n = P.shape[1]
+        reason = np.full(n, "", dtype=object)
+        if not self.coupled:
+            mu = self.law.coefficient(q, np.zeros((self.law.n_inputs, n)))
+            contact = self.scalars.contact_values(pm, mu)
+            law_point = None
+        else:
+            mu, converged = self._fixed_point(pm, q)
+            reason[~converged] = "operating point: the friction coefficient's fixed point did not converge"
+            contact = self.scalars.contact_values(pm, mu)
+            law_point = self.law.at_steady_state(q, contact[self.input_rows])
+            reason[(reason == "") & ~law_point.ok] = "operating point: the friction law has no steady state"
+        for why, holds in self.scalars.validity(pm, mu):
+            reason[(reason == "") & ~holds] = why
+        if law_point is not None:
+            for why, holds in self.law.validity(q, contact[self.input_rows], law_point.states):
+                reason[(reason == "") & ~holds] = why
+        reason[(reason == "") & ~np.isfinite(mu)] = "operating point: the friction coefficient is not finite"
+        return OperatingPoint(mu, contact, law_point, reason == "", reason.astype(str))
+
+    def _fixed_point(self, pm: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Solve ``mu = c(s0(u0(mu)), u0(mu))`` per set by the secant method (vectorised)."""
+        def G(mu):
+            with np.errstate(all="ignore"):
+                return self.law.coefficient(q, self.scalars.contact_values(pm, mu)[self.input_rows])
+
+        n = pm.shape[1] if pm.size else q.shape[1]
+        a = np.zeros(n)
+        b = G(a)
+        if not self.scalars.depends_on_mu:
+            return b, np.isfinite(b)
+        fa, fb = b - a, G(b) - b
+        converged = np.zeros(n, dtype=bool)
+        for _ in range(FIXED_POINT_ITERATIONS):
+            with np.errstate(all="ignore"):
+                slope = (fb - fa) / (b - a)
+                step = np.where((slope != 0) & np.isfinite(slope), -fb / slope, fb)
+            step = np.where(converged, 0.0, step)
+            a, fa = b, fb
+            b = b + step
+            fb = G(b) - b
+            converged |= np.abs(step) <= FIXED_POINT_TOLERANCE * (1.0 + np.abs(b))
+            converged &= np.isfinite(b)
+            if converged.all():
+                break
+        return b, converged
+
+    # ------------------------------------------------------------------ assembly
+
+    def coefficients(self, P: np.ndarray, op: OperatingPoint) -> np.ndarray:
+        """Coefficients of every affine term (n_terms, N) at the operating point."""
+        if self._coefficients is None:
+            return np.zeros((0, P.shape[1]))
+        with np.errstate(all="ignore"):
+            return self._coefficients(P[self.mech_rows], op.mu)
+
+    def structural(self, coefficients: np.ndarray, i: int) -> tuple:
+        """Sparse ``(M, D, K)`` of the structure (n x n) for set ``i``."""
+        return tuple(block.assemble(coefficients[where, i]) for block, where in
+                     (self.blocks[key] for key in ("M", "D", "K")))
+
+    def contact_rows(self, coefficients: np.ndarray, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(N (nu, n), S (nu, n), g (n,))`` for set ``i`` (coupled laws only)."""
+        def vector(key):
+            vectors, where = self.vectors[key]
+            return coefficients[where, i] @ vectors if vectors.shape[0] else np.zeros(self.n)
+
+        N = np.array([vector((q, "displacement")) for q in self.spec.law.inputs]).reshape(-1, self.n)
+        S = np.array([vector((q, "velocity")) for q in self.spec.law.inputs]).reshape(-1, self.n)
+        return N, S, vector("force")
+
+    def matrices_at(self, P: np.ndarray, op: OperatingPoint | None = None):
+        """Per set: the (augmented) sparse ``(M, D, K)``, or None where the set is invalid."""
+        op = op or self.operating_point(P)
+        coefficients = self.coefficients(P, op)
+        out = []
+        for i in range(P.shape[1]):
+            if not op.valid[i]:
+                out.append(None)
+                continue
+            M, D, K = self.structural(coefficients, i)
+            if self.coupled:
+                N, S, g = self.contact_rows(coefficients, i)
+                M, D, K = border(M, D, K, N, S, g, op.law.A[i], op.law.B[i], op.law.c_s[i], op.law.c_u[i])
+            out.append((M, D, K))
+        return out
+
+
+def border(M, D, K, N, S, g, A, B, c_s, c_u):
+    """The bordered MAD matrices over ``X = (x, s, μ̃)`` (module doc) for one set.
+
+    ``M, D, K`` sparse (n, n); ``N, S`` (nu, n) and ``g`` (n,) dense; ``A`` (ns, ns),
+    ``B`` (ns, nu), ``c_s`` (ns,), ``c_u`` (nu,) from the law. Returns sparse CSR
+    ``(M_a, D_a, K_a)`` of size n + ns + 1.
+    """
+    n, ns = M.shape[0], np.shape(A)[0]
+    size, mu = n + ns + 1, n + ns
+    A, B = np.reshape(A, (ns, ns)), np.reshape(B, (ns, -1))
+    c_s, c_u = np.reshape(c_s, ns), np.reshape(c_u, -1)
+    N, S, g = np.reshape(N, (-1, n)), np.reshape(S, (-1, n)), np.reshape(g, n)
+    states = np.arange(n, n + ns)
+
+    def pieces(block, row0, col0):
+        block = np.atleast_2d(block)
+        r, c = np.nonzero(block)
+        return r + row0, c + col0, block[r, c]
+
+    def build(base, parts):
+        coo = base.tocoo()
+        rows, cols, vals = [coo.row], [coo.col], [coo.data]
+        for r, c, v in parts:
+            rows.append(np.asarray(r)), cols.append(np.asarray(c)), vals.append(np.asarray(v, dtype=float))
+        return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                             shape=(size, size))
+
+    M_a = build(M, [])
+    D_a = build(D, [pieces(-B @ S, n, 0), (states, states, np.ones(ns)), pieces(-(c_u @ S)[None, :], mu, 0)])
+    K_a = build(K, [pieces(-g[:, None], 0, mu), pieces(-B @ N, n, 0), pieces(-A, n, n),
+                    pieces(-(c_u @ N)[None, :], mu, 0), pieces(-c_s[None, :], mu, n), ([mu], [mu], [1.0])])
+    return M_a, D_a, K_a
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def _read_all(mech) -> dict[str, sp.csr_matrix]:
+    out = {}
+    for name, reference in mech.matrices.items():
+        out[name] = read_matrix(reference, mech.path.parent, source=str(mech.path), key=f"matrices.{name}")
+    for names, sign, kind in ((mech.symmetric, 1, "symmetric"), (mech.skew, -1, "skew-symmetric")):
+        for name in names:
+            A = out[name]
+            if A.shape[0] != A.shape[1]:
+                raise ModelFileError(f"key 'symmetry': {name!r} is declared {kind} but has shape {A.shape}",
+                                     source=str(mech.path))
+            defect = symmetry_defect(A, sign)
+            if defect > mech.symmetry_tolerance:
+                raise ModelFileError(f"key 'symmetry': {name!r} is declared {kind} but max|A {'-+'[sign < 0]} A^T|"
+                                     f"/max|A| = {defect:.3g} > tolerance {mech.symmetry_tolerance:g}",
+                                     source=str(mech.path))
+    return out
+
+
+def _dimension(mech, matrices) -> int:
+    first = next(iter(mech.assembly["M"].terms))
+    n = None
+    for key in ("M", "D", "K"):
+        for name in mech.assembly[key].terms:
+            shape = matrices[name].shape
+            if shape[0] != shape[1]:
+                raise ModelFileError(f"key 'assembly.{key}': matrix {name!r} is not square (shape {shape})",
+                                     source=str(mech.path))
+            if n is None:
+                n = shape[0]
+            elif shape[0] != n:
+                raise ModelFileError(f"key 'assembly.{key}': matrix {name!r} is {shape[0]} x {shape[1]} but "
+                                     f"{first!r} is {n} x {n}", source=str(mech.path))
+    return n
+
+
+def _vectors(mech, terms: dict, matrices: dict, n: int, key: str) -> np.ndarray:
+    """Dense (n_terms, n) rows of the vectors an affine vector expression names."""
+    rows = []
+    for name in terms:
+        A = matrices[name]
+        if A.shape not in ((1, n), (n, 1)):
+            raise ModelFileError(f"key {key!r}: {name!r} must be a vector of length {n} (1 x {n} or {n} x 1), "
+                                 f"got shape {A.shape}", source=str(mech.path))
+        rows.append(np.asarray(A.todense()).reshape(-1))
+    return np.array(rows).reshape(len(rows), n)
