@@ -41,6 +41,7 @@ eigenvalues), with the same region and residual filters.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass, field
 
@@ -63,7 +64,9 @@ class CEAOptions:
     (ncv; default ``max(2k + 1, 40)``); ``tol``: ARPACK relative tolerance;
     ``max_shifts``: shift budget per parameter set; ``max_per_shift``: upper bound for k
     when a shift is re-solved; ``residual_tol``: backward-error filter; ``dense_below``:
-    largest linearisation solved densely; ``seed``: start vector (results are reproducible).
+    largest linearisation solved densely; ``seed``: start vector (results are reproducible);
+    ``blas_threads``: BLAS threads inside the solver (1: ARPACK's small dense operations gain
+    nothing from threads and lose up to 3x on a loaded machine; None: leave as is).
     """
 
     per_shift: int = 24
@@ -77,6 +80,7 @@ class CEAOptions:
     permc_spec: str = "MMD_AT_PLUS_A"
     pivot_threshold: float = 0.1
     seed: int = 0
+    blas_threads: int | None = 1
 
     def __post_init__(self):
         checks = (("per_shift", self.per_shift >= 1), ("max_shifts", self.max_shifts >= 1),
@@ -96,12 +100,15 @@ class CEAResult:
     eigenvectors of the QEP (only when requested); ``residuals`` (m,) backward errors;
     ``shifts`` complex (s,), ``radii`` (s,) trusted-disc radii (0: ARPACK did not
     converge there); ``coverage`` area fraction of the region covered; ``complete`` the
-    exact cover test; ``rejected`` pairs dropped by the residual filter.
+    exact cover test; ``rejected`` pairs dropped by the residual filter; ``found``
+    (n, f) every accepted eigenvector in the trusted discs with ``Im λ >= 0``, inside the
+    region or not (only with vectors; the snapshots of the reduction).
     """
 
     eigenvalues: np.ndarray
     residuals: np.ndarray
     vectors: np.ndarray | None = None
+    found: np.ndarray | None = None
     shifts: np.ndarray = field(default_factory=lambda: np.empty(0, complex))
     radii: np.ndarray = field(default_factory=lambda: np.empty(0))
     coverage: float = 1.0
@@ -199,12 +206,21 @@ def solve_region(M, D, K, region, options: CEAOptions | None = None, vectors: bo
     options = options or CEAOptions()
     started = time.perf_counter()
     pencil = _Pencil(M, D, K)
-    if 2 * pencil.n <= options.dense_below:
-        result = _dense(pencil, region, options, vectors)
-    else:
-        result = _arnoldi(pencil, region, options, vectors)
+    with _blas_threads(options.blas_threads):
+        if 2 * pencil.n <= options.dense_below:
+            result = _dense(pencil, region, options, vectors)
+        else:
+            result = _arnoldi(pencil, region, options, vectors)
     result.seconds = time.perf_counter() - started
     return result
+
+
+def _blas_threads(limit):
+    if limit is None:
+        return contextlib.nullcontext()
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=int(limit), user_api="blas")
 
 
 # --------------------------------------------------------------------------- dense path
@@ -224,9 +240,10 @@ def _dense(pencil: _Pencil, region, options: CEAOptions, vectors: bool) -> CEARe
     lam, Z = lam[keep], Z[:, keep]
     X, eta = _best_block(pencil, lam, Z)
     good = eta <= options.residual_tol
+    found = X[:, good & (lam.imag >= 0)] if vectors else None
     lam, X, eta = _mirror(lam[good], X[:, good], eta[good], region)
     order = sort_descending(lam)
-    return CEAResult(lam[order], eta[order], X[:, order] if vectors else None,
+    return CEAResult(lam[order], eta[order], X[:, order] if vectors else None, found,
                      method="dense", rejected=int((~good).sum()), factorizations=0, solves=0)
 
 
@@ -312,9 +329,10 @@ def _arnoldi(pencil: _Pencil, region, options: CEAOptions, vectors: bool) -> CEA
         if sigma is None:
             break
     lam, X, eta = _merge(shifts)
+    found = X[:, lam.imag >= -1e-12 * np.maximum(np.abs(lam), 1.0)] if vectors else None
     lam, X, eta = _mirror(lam, X, eta, region)
     order = sort_descending(lam)
-    return CEAResult(lam[order], eta[order], X[:, order] if vectors else None, centres, radii,
+    return CEAResult(lam[order], eta[order], X[:, order] if vectors else None, found, centres, radii,
                      coverage.covered_fraction(rect, centres, radii), not gaps,
                      sum(s.rejected for s in shifts), factorizations, sum(s.solves for s in shifts),
                      reason="" if not gaps else f"region not covered after {factorizations} shifts")

@@ -84,8 +84,10 @@ class SparseEvaluator:
     def solve(self, params, region=None, vectors: bool = False, executor=None) -> list[CEAResult]:
         """A :class:`~modelgen.fe.cea.CEAResult` per set. ``executor``: a
         :class:`modelgen.uq.executor.Executor` spreading the sets over processes or Dask."""
-        region = resolve_region(region, self.region)
-        P = self._p(params)
+        return self.solve_sets(self._p(params), resolve_region(region, self.region), vectors, executor)
+
+    def solve_sets(self, P: np.ndarray, region, vectors: bool = False, executor=None) -> list[CEAResult]:
+        """:meth:`solve` for parameter columns ``P`` (n_params, N) already broadcast."""
         if executor is not None and P.shape[1] > 1:
             from .tasks import solve_chunk
 

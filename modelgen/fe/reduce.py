@@ -1,0 +1,372 @@
+"""Parametric model reduction by POD of eigenvector snapshots, and the reduced evaluator.
+
+``model.reduced(snapshots={"Omega": [...], "mu": [...]}, region=...)``:
+
+1. **Snapshots.** The full CEA (:mod:`modelgen.fe.cea`) at every snapshot point (a
+   mapping of lists is the Cartesian grid of its values; a list of mappings is a list of
+   points; other parameters take their defaults) keeps every accepted eigenvector it
+   found in its trusted discs with ``Im λ >= 0`` -- those in the region and the
+   neighbours the discs caught, which make the basis robust to modes moving in and out.
+   Only the structural block ``x`` of an augmented eigenvector is used; the friction
+   law's rows are kept unreduced.
+2. **POD.** The snapshot matrix ``X = [Re x_1, Im x_1, ...]`` (unit-norm columns) is
+   factored by a thin SVD ``X = U Σ W^T``; the basis is ``V = U[:, :d]`` (orthonormal,
+   real) with ``d`` the smallest dimension whose truncation error estimate
+   ``σ_{d+1}/σ_1 = ‖X - V V^T X‖_2 / ‖X‖_2`` (Eckart-Young; the criterion of Gräbner
+   et al., ZAMM 2016) is at most ``tol``, or ``dimension`` when given. The discarded
+   energy ``(Σ_{i>d} σ_i² / Σ σ_i²)^{1/2}`` is reported with it.
+3. **Projection.** Every affine term is projected once: ``V^T M_k V``, ``V^T D_k V``,
+   ``V^T K_k V`` (d x d), the contact rows ``n_k V``, ``s_k V`` and the force column
+   ``V^T g_k``. A parameter set then costs the coefficients, a d x d assembly and one
+   dense eigenvalue problem.
+
+The reduced evaluator solves, batched over sets, the first-order form
+``y' = A y`` with ``y = (q, q', s)`` of the projected bordered QEP (``μ̃`` eliminated)::
+
+    A = [[0, I, 0],
+         [-M_r^{-1}(K_r - g_r c_u N_r), -M_r^{-1}(D_r - g_r c_u S_r), M_r^{-1} g_r c_s],
+         [B N_r, B S_r, A_law]]
+
+with LAPACK (``numpy.linalg.eigvals`` on stacked matrices; the project's small-matrix C
+kernel ``mg_eigvals_batch`` when ``2d + n_states <= 16``). Where the projected mass is
+singular (``σ_min/σ_max < 1e-12``) that set is solved as the generalized companion
+pencil by QZ instead.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import UserError
+from ..parameters import broadcast
+from .cea import CEAOptions, in_region, sort_descending
+from .evaluator import max_real_of, resolve_region
+
+CHUNK = 256
+SINGULAR_MASS = 1e-12
+
+
+@dataclass
+class Basis:
+    """The POD basis: ``V`` (n, d) orthonormal; ``singular_values`` all of them, descending;
+    ``error_estimate`` σ_{d+1}/σ_1 (0 when nothing was cut); ``energy_error`` the
+    discarded energy fraction's square root; ``points`` the snapshot parameter sets;
+    ``vectors`` snapshot eigenvectors used; ``seconds`` by stage."""
+
+    V: np.ndarray
+    singular_values: np.ndarray
+    error_estimate: float
+    energy_error: float
+    points: list
+    vectors: int
+    seconds: dict = field(default_factory=dict)
+
+    @property
+    def dimension(self) -> int:
+        return self.V.shape[1]
+
+
+def snapshot_points(parameter_names, defaults, snapshots) -> np.ndarray:
+    """Snapshot parameter sets (n_params, S): a mapping name -> values is the Cartesian grid
+    of the values; a list of mappings is a list of points."""
+    if isinstance(snapshots, dict):
+        if not snapshots:
+            raise UserError("snapshots: give at least one parameter with values", source="snapshots")
+        names = list(snapshots)
+        values = []
+        for name in names:
+            column = np.atleast_1d(np.asarray(snapshots[name], dtype=float))
+            if column.ndim != 1 or column.size == 0:
+                raise UserError(f"snapshots[{name!r}] must be a non-empty list of numbers", source="snapshots")
+            values.append(column)
+        grid = list(itertools.product(*values))
+        params = {name: np.array([point[j] for point in grid]) for j, name in enumerate(names)}
+    elif isinstance(snapshots, (list, tuple)) and snapshots and all(isinstance(s, dict) for s in snapshots):
+        keys = sorted({key for point in snapshots for key in point})
+        params = {key: np.array([point.get(key, defaults.get(key, np.nan)) for point in snapshots], dtype=float)
+                  for key in keys}
+    else:
+        raise UserError("snapshots must be a mapping name -> list of values (grid) or a list of mappings "
+                        "(points)", source="snapshots")
+    return broadcast(parameter_names, defaults, params)
+
+
+def pod(vectors: list[np.ndarray], tol: float = 1e-5, dimension: int | None = None) -> tuple:
+    """``(V, singular values, error estimate, energy error)`` of complex snapshot vectors (n, m_i)."""
+    columns = [v / np.maximum(np.linalg.norm(v, axis=0), 1e-300) for v in vectors if v.size]
+    if not columns:
+        raise UserError("the snapshot solves found no eigenvectors (is the region empty?)", source="snapshots")
+    X = np.concatenate(columns, axis=1)
+    X = np.concatenate([X.real, X.imag], axis=1)
+    U, sigma, _ = np.linalg.svd(X, full_matrices=False)
+    if dimension is None:
+        relative = sigma / sigma[0]
+        d = int(np.searchsorted(-relative, -tol, side="right"))  # count of σ_i/σ_1 > tol
+        d = max(d, 1)
+    else:
+        if not 1 <= int(dimension) <= sigma.size:
+            raise UserError(f"dimension={dimension} outside 1..{sigma.size} (the snapshot vectors' rank bound)",
+                            source="reduced")
+        d = int(dimension)
+    error = float(sigma[d] / sigma[0]) if d < sigma.size else 0.0
+    energy = float(np.sqrt(np.sum(sigma[d:] ** 2) / np.sum(sigma ** 2)))
+    return U[:, :d], sigma, error, energy
+
+
+def reduce(model, snapshots, region=None, *, tol: float = 1e-5, dimension: int | None = None,
+           options: CEAOptions | None = None, executor=None, snapshot_region=None, keep: str = "found"):
+    """Build the :class:`ReducedEvaluator` of ``model`` (see module doc).
+
+    ``region``: the reduced evaluator's default region (default: the model file's);
+    ``snapshot_region``: where the snapshot solves look (default: ``region``);
+    ``tol`` / ``dimension``: truncation; ``executor``: spreads the snapshot solves;
+    ``keep``: ``"found"`` (every accepted eigenvector of the trusted discs) or ``"region"``
+    (only those in the snapshot region).
+    """
+    if keep not in ("found", "region"):
+        raise UserError(f"keep={keep!r}: choose 'found' or 'region'", source="reduced")
+    from .evaluator import SparseEvaluator
+
+    full = SparseEvaluator(model, options)
+    region = resolve_region(region, model.region)
+    snapshot_region = resolve_region(snapshot_region, region) if snapshot_region is not None else region
+    P = snapshot_points(full.parameter_names, full.defaults, snapshots)
+    started = time.perf_counter()
+    results = full.solve_sets(P, snapshot_region, vectors=True, executor=executor)
+    bad = [i for i, r in enumerate(results) if r.method == "invalid"]
+    if bad:
+        raise UserError(f"snapshot {bad[0] + 1} is not a valid operating point: {results[bad[0]].reason}",
+                        source="snapshots")
+    solved = time.perf_counter()
+    n = model.system.n
+    vectors = [r.found[:n] if keep == "found" else r.vectors[:n, r.eigenvalues.imag >= 0] for r in results]
+    V, sigma, error, energy = pod(vectors, tol, dimension)
+    decomposed = time.perf_counter()
+    points = [dict(zip(full.parameter_names, column)) for column in P.T]
+    basis = Basis(V, sigma, error, energy, points, int(sum(v.shape[1] for v in vectors)))
+    reduced = ReducedEvaluator(model, basis, region)
+    basis.seconds = {"snapshots": solved - started, "svd": decomposed - solved,
+                     "projection": time.perf_counter() - decomposed}
+    basis.snapshot_eigenvalues = [r.eigenvalues for r in results]
+    return reduced
+
+
+class ReducedEvaluator:
+    """Eigenvalues of the POD-projected model, batched over parameter sets (module doc)."""
+
+    backend = "reduced"
+
+    def __init__(self, model, basis: Basis, region=None):
+        self.model = model
+        self.system = model.system
+        self.basis = basis
+        self.region = region if region is not None else model.region
+        self.parameter_names = tuple(model.parameters)
+        self.parameters = dict(model.parameters)
+        self.defaults = self.parameters
+        V = basis.V
+        self.d = V.shape[1]
+        self.terms = {key: np.array([V.T @ (A @ V) for A in block.matrices]).reshape(-1, self.d, self.d)
+                      for key, (block, _) in self.system.blocks.items()}
+        self.slices = {key: where for key, (_, where) in self.system.blocks.items()}
+        self.vector_terms = {key: (data @ V, where) for key, (data, where) in self.system.vectors.items()}
+        self.n_states = self.system.n_states if self.system.coupled else 0
+        self.size = 2 * self.d + self.n_states
+        self._kernel = _small_kernel() if self.size <= 16 else None
+
+    def __repr__(self):
+        return f"<modelgen evaluator {self.model.name!r} backend='reduced' d={self.d}>"
+
+    def _p(self, params) -> np.ndarray:
+        return broadcast(self.parameter_names, self.defaults, params)
+
+    def validity(self, params):
+        op = self.system.operating_point(self._p(params))
+        return op.valid, op.reason
+
+    def matrices(self, params):
+        """Reduced structural ``(M_r, D_r, K_r)``, each (N, d, d) (NaN for invalid sets)."""
+        P = self._p(params)
+        op = self.system.operating_point(P)
+        M, D, K = self._structural(self.system.coefficients(P, op))
+        M[~op.valid] = D[~op.valid] = K[~op.valid] = np.nan
+        return M, D, K
+
+    def _structural(self, c: np.ndarray):
+        return tuple(np.einsum("kN,kij->Nij", c[self.slices[key]], self.terms[key]) for key in ("M", "D", "K"))
+
+    def state_matrices(self, params) -> tuple[np.ndarray, np.ndarray]:
+        """``(A (N, m, m), valid (N,))``: the first-order matrices of the reduced model."""
+        P = self._p(params)
+        op = self.system.operating_point(P)
+        return self._state_matrices(P, op), op.valid
+
+    def _state_matrices(self, P, op) -> np.ndarray:
+        c = self.system.coefficients(P, op)
+        M, D, K = self._structural(c)
+        N, d, ns = P.shape[1], self.d, self.n_states
+        if self.system.coupled:
+            def rows(key):
+                data, where = self.vector_terms[key]
+                return np.einsum("kN,kd->Nd", c[where], data)
+
+            inputs = self.system.spec.law.inputs
+            Nr = np.stack([rows((q, "displacement")) for q in inputs], axis=1) if inputs else np.zeros((N, 0, d))
+            Sr = np.stack([rows((q, "velocity")) for q in inputs], axis=1) if inputs else np.zeros((N, 0, d))
+            g = rows("force")
+            law = op.law
+            c_u = law.c_u[:, None, :]  # (N, 1, nu)
+            K = K - g[:, :, None] * (c_u @ Nr)
+            D = D - g[:, :, None] * (c_u @ Sr)
+            coupling = g[:, :, None] * law.c_s[:, None, :]  # (N, d, ns)
+        rhs = np.concatenate([K, D] + ([coupling] if ns else []), axis=2)
+        with np.errstate(all="ignore"):
+            solved = np.linalg.solve(np.where(op.valid[:, None, None], M, np.eye(d)), rhs)
+        A = np.zeros((N, 2 * d + ns, 2 * d + ns))
+        A[:, :d, d:2 * d] = np.eye(d)
+        A[:, d:2 * d, :d] = -solved[:, :, :d]
+        A[:, d:2 * d, d:2 * d] = -solved[:, :, d:2 * d]
+        if ns:
+            A[:, d:2 * d, 2 * d:] = solved[:, :, 2 * d:]
+            A[:, 2 * d:, :d] = law.B @ Nr
+            A[:, 2 * d:, d:2 * d] = law.B @ Sr
+            A[:, 2 * d:, 2 * d:] = law.A
+        self._singular = self._singular_mass(M)
+        return A
+
+    @staticmethod
+    def _singular_mass(M: np.ndarray) -> np.ndarray:
+        with np.errstate(all="ignore"):
+            s = np.linalg.svd(np.nan_to_num(M), compute_uv=False)
+        return ~(s[:, -1] > SINGULAR_MASS * s[:, 0])
+
+    def all_eigenvalues(self, params) -> list[np.ndarray]:
+        """Every eigenvalue of the reduced model per set (complex, descending real part)."""
+        P = self._p(params)
+        out = []
+        for start in range(0, P.shape[1], CHUNK):
+            out += self._chunk(P[:, start:start + CHUNK])
+        return out
+
+    def _chunk(self, P) -> list[np.ndarray]:
+        op = self.system.operating_point(P)
+        A = self._state_matrices(P, op)
+        singular = self._singular & op.valid
+        ok = op.valid & ~singular
+        lam = np.full((P.shape[1], A.shape[1]), np.nan + 0j)
+        if ok.any():
+            lam[ok] = self._eigvals(A[ok])
+        out = [row for row in lam]
+        for i in np.flatnonzero(singular):
+            out[i] = self._pencil_eigenvalues(P[:, i:i + 1])
+        for i in np.flatnonzero(~op.valid):
+            out[i] = np.array([np.nan + 1j * np.nan])
+        return [lam_i[sort_descending(lam_i)] for lam_i in out]
+
+    def _eigvals(self, A: np.ndarray) -> np.ndarray:
+        if self._kernel is not None:
+            a = np.ascontiguousarray(A, dtype=np.float64)
+            wr, wi = np.empty(A.shape[:2]), np.empty(A.shape[:2])
+            self._kernel(a.shape[0], a.shape[1], a.ctypes.data, wr.ctypes.data, wi.ctypes.data)
+            return wr + 1j * wi
+        return np.linalg.eigvals(A)
+
+    def _pencil_eigenvalues(self, P) -> np.ndarray:
+        """One set with a singular projected mass: QZ on the companion pencil of the bordered QEP."""
+        import scipy.linalg
+
+        from .system import border
+
+        op = self.system.operating_point(P)
+        c = self.system.coefficients(P, op)
+        M, D, K = (X[0] for X in self._structural(c))
+        if self.system.coupled:
+            import scipy.sparse as sp
+
+            def row(key):
+                data, where = self.vector_terms[key]
+                return c[where, 0] @ data
+
+            inputs = self.system.spec.law.inputs
+            Nr = np.array([row((q, "displacement")) for q in inputs]).reshape(-1, self.d)
+            Sr = np.array([row((q, "velocity")) for q in inputs]).reshape(-1, self.d)
+            law = op.law
+            M, D, K = (X.toarray() for X in border(sp.csr_matrix(M), sp.csr_matrix(D), sp.csr_matrix(K), Nr, Sr,
+                                                   row("force"), law.A[0], law.B[0], law.c_s[0], law.c_u[0]))
+        m = M.shape[0]
+        A = np.block([[np.zeros((m, m)), np.eye(m)], [-K, -D]])
+        B = np.block([[np.eye(m), np.zeros((m, m))], [np.zeros((m, m)), M]])
+        alpha, beta = scipy.linalg.eig(A, B, right=False, homogeneous_eigvals=True)
+        finite = np.abs(beta) > 1e-13 * np.abs(alpha)
+        return alpha[finite] / beta[finite]
+
+    def eigenvalues(self, params, region=None) -> list[np.ndarray]:
+        """Reduced eigenvalues in the region per set (list of complex arrays, descending real part)."""
+        region = resolve_region(region, self.region)
+        return [lam if np.isnan(lam.real).any() else lam[in_region(lam, region)]
+                for lam in self.all_eigenvalues(params)]
+
+    def max_real(self, params, region=None) -> np.ndarray:
+        """Largest real part in the region per set (N,): -inf without eigenvalues, NaN if invalid."""
+        return max_real_of(self.eigenvalues(params, region))
+
+    def modes(self, params, region=None):
+        from ..codegen.numeric import modes
+
+        return [modes(lam) for lam in self.eigenvalues(params, region)]
+
+
+def compare(reduced: ReducedEvaluator, full, params, region=None) -> list[dict]:
+    """Error of the reduced evaluator against full solves at the sets ``params``.
+
+    Per set: ``error`` max over the full solve's eigenvalues in the region of the distance
+    to the nearest reduced eigenvalue, relative to the largest modulus among them;
+    ``missing`` full eigenvalues without a reduced one within 1e-3 relative; ``extra``
+    reduced eigenvalues in the region without a full one; ``stable_full``,
+    ``stable_reduced`` (max Re < 0) and ``max_real_full/reduced``.
+    """
+    region = resolve_region(region, reduced.region)
+    exact = full.eigenvalues(params, region)
+    approx = reduced.all_eigenvalues(params)
+    out = []
+    for lam, mu in zip(exact, approx):
+        inside = mu[in_region(mu, region)]
+        scale = float(np.abs(lam).max()) if lam.size else 1.0
+        if lam.size and mu.size:
+            gaps = np.abs(lam[:, None] - mu[None, :]).min(axis=1) / scale
+        else:
+            gaps = np.full(lam.size, np.inf)
+        back = np.abs(inside[:, None] - lam[None, :]).min(axis=1) / scale if lam.size and inside.size \
+            else np.full(inside.size, np.inf)
+        out.append({"error": float(gaps.max()) if gaps.size else 0.0, "missing": int((gaps > 1e-3).sum()),
+                    "extra": int((back > 1e-3).sum()), "max_real_full": float(max_real_of([lam])[0]),
+                    "max_real_reduced": float(max_real_of([inside])[0]),
+                    "stable_full": bool(max_real_of([lam])[0] < 0),
+                    "stable_reduced": bool(max_real_of([inside])[0] < 0), "n_full": int(lam.size)})
+    return out
+
+
+_KERNEL: list = []
+
+
+def _small_kernel():
+    """``mg_eigvals_batch`` of the project's C kernel, or None without a compiler."""
+    if not _KERNEL:
+        import ctypes
+
+        from .. import paths
+        from ..codegen import build
+        from ..errors import BuildError
+
+        try:
+            lib = build.load(build.build("mg_eig_fe", [paths.csrc_dir() / "mg_eig.c"], [paths.csrc_dir()]))
+            fn = build.declare(lib, "mg_eigvals_batch", [ctypes.c_long, ctypes.c_int, ctypes.c_void_p,
+                                                         ctypes.c_void_p, ctypes.c_void_p])
+        except BuildError:
+            fn = None
+        _KERNEL.append(fn)
+    return _KERNEL[0]
