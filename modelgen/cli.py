@@ -15,6 +15,7 @@ from .errors import UserError
 
 # command name -> module in modelgen.commands exposing a click command called ``command``
 _COMMANDS = {
+    "cea": "cea",
     "generate": "generate",
     "docs": "docs",
     "data": "data",

@@ -177,6 +177,9 @@ class ReducedEvaluator:
         self.n_states = self.system.n_states if self.system.coupled else 0
         self.size = 2 * self.d + self.n_states
         self._kernel = _small_kernel() if self.size <= 16 else None
+        #: BLAS threads while solving (1: batched small eigenproblems lose badly to
+        #: threaded LAPACK on a shared machine; None leaves the library's setting)
+        self.blas_threads = 1
 
     def __repr__(self):
         return f"<modelgen evaluator {self.model.name!r} backend='reduced' d={self.d}>"
@@ -246,10 +249,13 @@ class ReducedEvaluator:
 
     def all_eigenvalues(self, params) -> list[np.ndarray]:
         """Every eigenvalue of the reduced model per set (complex, descending real part)."""
+        from .cea import _blas_threads
+
         P = self._p(params)
         out = []
-        for start in range(0, P.shape[1], CHUNK):
-            out += self._chunk(P[:, start:start + CHUNK])
+        with _blas_threads(self.blas_threads):
+            for start in range(0, P.shape[1], CHUNK):
+                out += self._chunk(P[:, start:start + CHUNK])
         return out
 
     def _chunk(self, P) -> list[np.ndarray]:

@@ -1,0 +1,196 @@
+"""A small FE-like brake written as matrix model files: a pad on an elastic disc strip.
+
+The structure (a few hundred DOF, lumped like a coarse FE mesh):
+
+* **disc strip**: ``n_disc`` nodes along the sliding direction, each with a tangential
+  (``u``) and a normal (``w``) displacement; neighbouring ``u`` and ``w`` are joined by
+  springs, every node is supported by ground springs (free ends);
+* **pad**: ``n_pad`` nodes above the middle of the strip, chained like the disc and held
+  by the caliper (support springs to ground);
+* **contact**: pad node j presses on disc node ``c_j`` through a normal contact spring
+  ``k_c``; the normal force ``F_n = F_pre + n·x`` with ``n`` the row summing ``k_c (w_d - w_p)``
+  over the contact pairs;
+* **friction**: the friction force ``mu F_n`` acts along ``+u`` on the pad nodes and
+  ``-u`` on the disc nodes under them, spread evenly by the vector ``t``. Its
+  linearisation about steady sliding gives the circulatory stiffness
+  ``mu*KR`` with ``KR = -t n`` (rank one, not symmetric: mode-coupling flutter above a
+  critical ``mu``) and, for a dynamic law, the force column ``g = F_n t``;
+* **speed**: a gyroscopic coupling ``Omega*DG`` (skew-symmetric, between ``u`` and ``w`` of
+  each disc node) and a centrifugal softening ``Omega**2*KG`` (symmetric, negative
+  semi-definite, on the disc's ``u``); sliding speed ``v_r = Omega*R`` with
+  ``δv_r = s·ẋ``, ``s = -t``;
+* **damping**: Rayleigh ``alpha_R*M + beta_R*K0``.
+
+Known properties (checked by the tests): with ``mu = 0`` every eigenvalue has a negative
+real part for every speed (M, K0 - Omega² KG positive definite, symmetric damping
+positive definite, DG skew: the energy decays); above a critical ``mu`` a pair crosses
+into ``Re > 0``.
+
+:func:`write_example` writes the matrices (sparse ``.npz``, Matrix Market vectors) and
+three TOML files: the mechanics, a Coulomb model and an Ostermeyer model.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import scipy.io
+import scipy.sparse as sp
+
+from .. import paths
+
+MECHANICS = """\
+# Pad on an elastic disc strip: a small FE-like brake written by modelgen.fe.example
+# ({n} DOF: {n_disc} disc nodes, {n_pad} pad nodes, two displacements each).
+
+[mechanics]
+name = "pad_on_strip"
+title = "Pad on an elastic disc strip ({n} DOF)"
+kind = "matrices"
+
+[parameters]
+Omega = {{ default = 60.0, unit = "rad/s", description = "disc speed" }}
+R = {{ default = 0.15, unit = "m", description = "friction radius (v_r = Omega*R)" }}
+F_pre = {{ default = 2000.0, unit = "N", description = "normal preload of the pad" }}
+alpha_R = {{ default = 2.0, unit = "1/s", description = "Rayleigh mass-proportional damping" }}
+beta_R = {{ default = 2e-6, unit = "s", description = "Rayleigh stiffness-proportional damping" }}
+
+[friction]
+coefficient = "mu"
+force = "F_n*t"
+
+[matrices]
+M = "structure.npz:M"
+K0 = "structure.npz:K0"
+KR = "KR.npz"
+DG = "structure.npz:DG"
+KG = "structure.npz:KG"
+n = "n.mtx"
+t = "t.mtx"
+
+[symmetry]
+symmetric = ["M", "K0", "KG"]
+skew = ["DG"]
+
+[assembly]
+M = "M"
+D = "alpha_R*M + beta_R*K0 + Omega*DG"
+K = "K0 + mu*KR + Omega**2*KG"
+
+[contact.F_n]
+value = "F_pre"
+displacement = "n"
+unit = "N"
+
+[contact.v_r]
+value = "Omega*R"
+velocity = "-t"
+unit = "m/s"
+
+[analysis]
+region = [-300.0, 300.0, 0.0, {im_hi}]
+
+[[validity]]
+condition = "F_n > 0"
+reason = "contact open (F_n <= 0)"
+
+[[validity]]
+condition = "v_r > 0"
+reason = "not sliding (v_r <= 0)"
+"""
+
+MODEL = """\
+[model]
+name = "pad_on_strip_{law}"
+title = "Pad on an elastic disc strip, {law} friction"
+mechanics = "pad_on_strip.toml"
+friction = "{path}"
+{defaults}"""
+
+# Ostermeyer's law tuned to this contact (friction power r = F_n v_r = 1.8e4 W): steady
+# temperature T0 + epsilon*r = 200 C, coefficient gamma*T_p/(beta + r) = 0.4, coefficient
+# time constant 1/(alpha*(beta + r)) = 0.05 s, thermal time constant 0.5 s
+OSTERMEYER_DEFAULTS = """
+[defaults]
+alpha = 1e-3
+beta = 2000.0
+gamma = 40.0
+delta = 2.0
+epsilon = 0.01
+T0 = 20.0
+"""
+
+
+def matrices(n_disc: int = 100, n_pad: int = 10):
+    """The example's matrices: dict name -> sparse (n, n) or dense vector (n,)."""
+    if n_disc < 4 or not 1 <= n_pad <= n_disc - 2:
+        raise ValueError("need n_disc >= 4 and 1 <= n_pad <= n_disc - 2")
+    n = 2 * (n_disc + n_pad)
+    u_d, w_d = 2 * np.arange(n_disc), 2 * np.arange(n_disc) + 1
+    u_p, w_p = 2 * (n_disc + np.arange(n_pad)), 2 * (n_disc + np.arange(n_pad)) + 1
+    contact = n_disc // 2 - n_pad // 2 + np.arange(n_pad)
+
+    masses = np.concatenate([np.full(2 * n_disc, 0.05), np.full(2 * n_pad, 0.02)])
+    K = sp.lil_matrix((n, n))
+
+    def spring(i, j, k):
+        K[i, i] += k
+        K[j, j] += k
+        K[i, j] -= k
+        K[j, i] -= k
+
+    def ground(i, k):
+        K[i, i] += k
+
+    for a in range(n_disc - 1):
+        spring(u_d[a], u_d[a + 1], 4e6)
+        spring(w_d[a], w_d[a + 1], 1e6)
+    for a in range(n_disc):
+        ground(u_d[a], 1e5)
+        ground(w_d[a], 2e5)
+    for a in range(n_pad - 1):
+        spring(u_p[a], u_p[a + 1], 3e6)
+        spring(w_p[a], w_p[a + 1], 1e6)
+    for a in range(n_pad):
+        ground(u_p[a], 5e5)
+        ground(w_p[a], 2e6)
+    k_contact = 1e6
+    normal = np.zeros(n)
+    for a, c in enumerate(contact):
+        spring(w_p[a], w_d[c], k_contact)
+        normal[w_d[c]] += k_contact  # pad pressed down onto the disc: F_n grows with w_d - w_p
+        normal[w_p[a]] -= k_contact
+    t = np.zeros(n)
+    t[u_p] = 1.0 / n_pad
+    t[u_d[contact]] = -1.0 / n_pad
+    G = sp.lil_matrix((n, n))
+    for a in range(n_disc):
+        G[u_d[a], w_d[a]] = 2 * masses[u_d[a]]
+        G[w_d[a], u_d[a]] = -2 * masses[u_d[a]]
+    KG = sp.diags(np.where(np.isin(np.arange(n), u_d), -0.5 * masses, 0.0))
+    return {"M": sp.diags(masses).tocsr(), "K0": K.tocsr(), "KR": sp.csr_matrix(-np.outer(t, normal)),
+            "DG": G.tocsr(), "KG": sp.csr_matrix(KG), "n": normal, "t": t}
+
+
+def write_example(folder, n_disc: int = 100, n_pad: int = 10) -> dict[str, Path]:
+    """Write the example into ``folder``; returns ``{"coulomb": path, "ostermeyer": path,
+    "mechanics": path}`` of the model files."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    mats = matrices(n_disc, n_pad)
+    np.savez(folder / "structure.npz", **{key: mats[key].toarray() for key in ("M", "K0", "DG", "KG")})
+    sp.save_npz(folder / "KR.npz", mats["KR"])
+    for key in ("n", "t"):
+        scipy.io.mmwrite(str(folder / f"{key}.mtx"), mats[key].reshape(1, -1) if key == "n" else
+                         mats[key].reshape(-1, 1))
+    n = mats["M"].shape[0]
+    mechanics = folder / "pad_on_strip.toml"
+    mechanics.write_text(MECHANICS.format(n=n, n_disc=n_disc, n_pad=n_pad, im_hi=5000.0))
+    out = {"mechanics": mechanics}
+    for law, defaults in (("coulomb", "\n[defaults]\nmu = 0.3\n"), ("ostermeyer", OSTERMEYER_DEFAULTS)):
+        path = folder / f"pad_on_strip_{law}.toml"
+        path.write_text(MODEL.format(law=law, path=(paths.models_dir() / f"{law}.toml").as_posix(),
+                                     defaults=defaults))
+        out[law] = path
+    return out
