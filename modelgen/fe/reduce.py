@@ -64,10 +64,21 @@ class Basis:
     points: list
     vectors: int
     seconds: dict = field(default_factory=dict)
+    modes: np.ndarray | None = field(default=None, repr=False)  # every left singular vector (n, rank)
 
     @property
     def dimension(self) -> int:
         return self.V.shape[1]
+
+    def truncated(self, dimension: int) -> Basis:
+        """The same snapshots truncated to another dimension (1..rank)."""
+        sigma = self.singular_values
+        if self.modes is None or not 1 <= int(dimension) <= sigma.size:
+            raise UserError(f"dimension={dimension} outside 1..{sigma.size}", source="reduced")
+        d = int(dimension)
+        return Basis(self.modes[:, :d], sigma, float(sigma[d] / sigma[0]) if d < sigma.size else 0.0,
+                     float(np.sqrt(np.sum(sigma[d:] ** 2) / np.sum(sigma ** 2))), self.points, self.vectors,
+                     dict(self.seconds), self.modes)
 
 
 def snapshot_points(parameter_names, defaults, snapshots) -> np.ndarray:
@@ -96,7 +107,8 @@ def snapshot_points(parameter_names, defaults, snapshots) -> np.ndarray:
 
 
 def pod(vectors: list[np.ndarray], tol: float = 1e-5, dimension: int | None = None) -> tuple:
-    """``(V, singular values, error estimate, energy error)`` of complex snapshot vectors (n, m_i)."""
+    """``(V, singular values, error estimate, energy error, all left singular vectors)`` of
+    complex snapshot vectors (n, m_i)."""
     columns = [v / np.maximum(np.linalg.norm(v, axis=0), 1e-300) for v in vectors if v.size]
     if not columns:
         raise UserError("the snapshot solves found no eigenvectors (is the region empty?)", source="snapshots")
@@ -114,7 +126,7 @@ def pod(vectors: list[np.ndarray], tol: float = 1e-5, dimension: int | None = No
         d = int(dimension)
     error = float(sigma[d] / sigma[0]) if d < sigma.size else 0.0
     energy = float(np.sqrt(np.sum(sigma[d:] ** 2) / np.sum(sigma ** 2)))
-    return U[:, :d], sigma, error, energy
+    return U[:, :d], sigma, error, energy, U
 
 
 def reduce(model, snapshots, region=None, *, tol: float = 1e-5, dimension: int | None = None,
@@ -129,6 +141,13 @@ def reduce(model, snapshots, region=None, *, tol: float = 1e-5, dimension: int |
     """
     if keep not in ("found", "region"):
         raise UserError(f"keep={keep!r}: choose 'found' or 'region'", source="reduced")
+    from .cea import _blas_threads
+
+    with _blas_threads(1 if options is None else options.blas_threads):
+        return _reduce(model, snapshots, region, tol, dimension, options, executor, snapshot_region, keep)
+
+
+def _reduce(model, snapshots, region, tol, dimension, options, executor, snapshot_region, keep):
     from .evaluator import SparseEvaluator
 
     full = SparseEvaluator(model, options)
@@ -144,10 +163,10 @@ def reduce(model, snapshots, region=None, *, tol: float = 1e-5, dimension: int |
     solved = time.perf_counter()
     n = model.system.n
     vectors = [r.found[:n] if keep == "found" else r.vectors[:n, r.eigenvalues.imag >= 0] for r in results]
-    V, sigma, error, energy = pod(vectors, tol, dimension)
+    V, sigma, error, energy, modes = pod(vectors, tol, dimension)
     decomposed = time.perf_counter()
     points = [dict(zip(full.parameter_names, column)) for column in P.T]
-    basis = Basis(V, sigma, error, energy, points, int(sum(v.shape[1] for v in vectors)))
+    basis = Basis(V, sigma, error, energy, points, int(sum(v.shape[1] for v in vectors)), modes=modes)
     reduced = ReducedEvaluator(model, basis, region)
     basis.seconds = {"snapshots": solved - started, "svd": decomposed - solved,
                      "projection": time.perf_counter() - decomposed}
@@ -183,6 +202,10 @@ class ReducedEvaluator:
 
     def __repr__(self):
         return f"<modelgen evaluator {self.model.name!r} backend='reduced' d={self.d}>"
+
+    def with_dimension(self, dimension: int) -> ReducedEvaluator:
+        """The evaluator of the same snapshots truncated to ``dimension``."""
+        return ReducedEvaluator(self.model, self.basis.truncated(dimension), self.region)
 
     def _p(self, params) -> np.ndarray:
         return broadcast(self.parameter_names, self.defaults, params)

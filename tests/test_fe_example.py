@@ -1,0 +1,152 @@
+"""Sparse CEA, reduction and stability maps on the shipped FE-like example (pad on a disc strip)."""
+
+import numpy as np
+import pytest
+import scipy.linalg
+import scipy.optimize
+from threadpoolctl import threadpool_limits
+
+import modelgen
+from modelgen.fe import coverage
+from modelgen.fe.cea import CEAOptions, in_region, solve_region
+from modelgen.fe.example import write_example
+from modelgen.fe.reduce import compare
+from modelgen.fe.stability import map_figure, stability_map, study_max_real
+
+
+@pytest.fixture(scope="module")
+def example(tmp_path_factory):
+    files = write_example(tmp_path_factory.mktemp("fe_example"))
+    return {law: modelgen.load_model(files[law]) for law in ("coulomb", "ostermeyer")}
+
+
+def dense_eigenvalues(M, D, K):
+    """Every finite eigenvalue of the QEP by QZ on the companion pencil (the oracle)."""
+    M, D, K = (X.toarray() for X in (M, D, K))
+    n = M.shape[0]
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-K, -D]])
+    B = np.block([[np.eye(n), np.zeros((n, n))], [np.zeros((n, n)), M]])
+    alpha, beta = scipy.linalg.eig(A, B, right=False, homogeneous_eigvals=True)
+    finite = np.abs(beta) > 1e-12 * np.abs(alpha)
+    return alpha[finite] / beta[finite]
+
+
+def dense_max_real(model, params, region):
+    """Max Re in the region from every eigenvalue of the first-order matrix (regular M)."""
+    M, D, K = (X[0].toarray() for X in model.evaluator().matrices(params))
+    n = M.shape[0]
+    with threadpool_limits(1):
+        A = np.block([[np.zeros((n, n)), np.eye(n)], [-np.linalg.solve(M, K), -np.linalg.solve(M, D)]])
+        lam = np.linalg.eigvals(A)
+    return lam[in_region(lam, region)].real.max()
+
+
+@pytest.mark.parametrize("law", ["coulomb", "ostermeyer"])
+def test_sparse_cea_finds_exactly_the_dense_eigenvalues_in_the_region(example, law):
+    model = example[law]
+    ev = model.evaluator()
+    params = {"mu": 0.6, "Omega": 80.0} if law == "coulomb" else {"Omega": 80.0}
+    result = ev.solve(params)[0]
+    assert result.method == "arnoldi" and result.complete and result.coverage == 1.0 and result.rejected == 0
+    assert len(result.shifts) >= 2 and np.all(result.residuals < 1e-12)
+    lam = dense_eigenvalues(*(X[0] for X in ev.matrices(params)))
+    lam = lam[in_region(lam, model.region)]
+    assert result.eigenvalues.size == lam.size > 40
+    gap = np.abs(result.eigenvalues[:, None] - lam[None, :]).min(axis=1) / np.abs(lam).max()
+    # the oracle itself (QZ of a singular pencil with border entries 1 beside 1e6) is only
+    # this accurate for the bordered law rows; the sparse residuals above are 1e-12
+    assert gap.max() < (1e-11 if law == "coulomb" else 2e-9)
+
+
+def test_without_friction_every_speed_is_stable_and_friction_causes_flutter(example):
+    ev = example["coulomb"].evaluator()
+    speeds = [5.0, 60.0, 150.0]
+    assert np.all(ev.max_real({"mu": 0.0, "Omega": speeds}) < 0)
+    # flutter onset at Omega = 60 found on the dense oracle (Brent); the sparse CEA agrees on both sides
+    region = example["coulomb"].region
+    onset = scipy.optimize.brentq(lambda mu: dense_max_real(example["coulomb"], {"mu": mu}, region), 0.3, 0.8,
+                                  xtol=1e-10)
+    sparse = ev.max_real({"mu": [onset - 1e-8, onset + 1e-8]})
+    assert sparse[0] < 0 < sparse[1]
+    assert 0.45 < onset < 0.6
+
+
+def test_changing_the_shifts_changes_no_eigenvalue(example):
+    model = example["coulomb"]
+    M, D, K = (X[0] for X in model.evaluator().matrices({"mu": 0.7}))
+    a = solve_region(M, D, K, model.region, CEAOptions(per_shift=24))
+    b = solve_region(M, D, K, model.region, CEAOptions(per_shift=10, seed=3))
+    assert len(b.shifts) > len(a.shifts) and b.complete
+    assert a.eigenvalues.size == b.eigenvalues.size
+    assert np.abs(a.eigenvalues - b.eigenvalues).max() / np.abs(a.eigenvalues).max() < 1e-11
+    # a region straddling the real axis: conjugate pairs, each once
+    c = solve_region(M, D, K, (-300.0, 300.0, -2500.0, 2500.0), CEAOptions())
+    assert c.eigenvalues.size == 2 * np.sum(a.eigenvalues.imag < 2500)
+    np.testing.assert_allclose(np.sort_complex(c.eigenvalues), np.sort_complex(np.conj(c.eigenvalues)), rtol=0,
+                               atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def reduced(example):
+    return example["coulomb"].reduced({"Omega": [30.0, 90.0], "mu": [0.0, 0.5, 1.0]})
+
+
+def test_reduced_equals_full_at_snapshots_and_is_close_elsewhere(example, reduced):
+    model = example["coulomb"]
+    full = model.evaluator()
+    exact = reduced.with_dimension(reduced.basis.singular_values.size)
+    assert exact.basis.error_estimate == 0 and exact.d > reduced.d and 0 < reduced.basis.error_estimate <= 1e-5
+    at_snapshots = compare(exact, full, {"Omega": [30.0, 90.0], "mu": [0.5, 1.0]})
+    assert max(c["error"] for c in at_snapshots) < 1e-10
+    held_back = compare(reduced, full, {"Omega": [45.0, 70.0], "mu": [0.3, 0.7]})
+    for c in held_back:
+        assert c["error"] < 1e-5 and c["missing"] == 0 and c["stable_full"] == c["stable_reduced"]
+
+
+def test_reduced_with_a_dynamic_law(example):
+    model = example["ostermeyer"]
+    reduced = model.reduced({"Omega": [40.0, 80.0]}, tol=1e-12)
+    assert reduced.size == 2 * reduced.d + 2
+    c = compare(reduced, model.evaluator(), {"Omega": [40.0, 80.0]})
+    assert max(x["error"] for x in c) < 1e-10
+
+
+def test_stability_map_figure_and_study_step(reduced):
+    smap = stability_map(reduced, {"Omega": np.linspace(30, 90, 4), "mu": np.linspace(0.0, 1.0, 5)})
+    assert smap.max_real.shape == (4, 5)
+    assert np.all(smap.max_real[:, 0] < 0) and np.all(smap.max_real[:, -1] > 0)
+    assert smap.unstable.size and np.all(smap.unstable[:, 2] > 0)
+    np.testing.assert_allclose(smap.max_real.reshape(-1), reduced.max_real(
+        {"Omega": np.repeat(smap.x, 5), "mu": np.tile(smap.y, 4)}))
+    png = map_figure(smap)
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+    out = study_max_real(reduced, [0.2, 0.7], band=([0.1, 0.6], [0.3, 0.9]))
+    assert out["min"][0] <= out["nominal"][0] <= out["max"][0] < 0 < out["max"][1]
+
+
+def test_full_solves_through_an_executor(example):
+    from modelgen.uq.executor import Executor
+
+    ev = example["coulomb"].evaluator()
+    params = {"mu": [0.2, 0.7]}
+    direct = ev.eigenvalues(params)
+    spread = ev.eigenvalues(params, executor=Executor())
+    for a, b in zip(direct, spread):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_exact_cover_test_agrees_with_dense_sampling():
+    rng = np.random.default_rng(7)
+    rect = (-1.0, 1.0, 0.0, 10.0)
+    for _ in range(60):
+        m = rng.integers(1, 7)
+        centres = rng.uniform(-1, 1, m) + 1j * rng.uniform(0, 10, m)
+        radii = rng.uniform(0.5, 5.0, m)
+        covered = not coverage.uncovered_points(rect, centres, radii)
+        xs, ys = np.meshgrid(np.linspace(-1, 1, 81), np.linspace(0, 10, 401))
+        grid = (xs + 1j * ys).reshape(-1)
+        sampled = np.all(np.any(np.abs(grid[:, None] - centres[None, :]) < radii[None, :], axis=1))
+        if covered:
+            assert sampled  # the exact test never claims a cover that sampling refutes
+    assert not coverage.uncovered_points(rect, [0.0 + 5j], [6.0])
+    assert coverage.uncovered_points(rect, [0.0 + 2j, 0.0 + 8j], [3.0, 3.0])  # gap near Im = 5
