@@ -25,7 +25,6 @@ import argparse
 import os
 import statistics
 import tempfile
-import time
 
 import numpy as np
 from timing import timed

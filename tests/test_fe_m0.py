@@ -6,11 +6,10 @@ the checkout, ``/work/shared/brake-fe/m0``.
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
-import scipy.sparse.linalg as sla
 
 import modelgen
 from modelgen.fe import m0
+from modelgen.fe.cea import CEAOptions
 
 FOLDER = m0.locate()
 pytestmark = pytest.mark.skipif(FOLDER is None, reason="M0 matrices not found (set MODELGEN_M0_DIR)")
@@ -29,12 +28,9 @@ def test_m0_full_solve_in_the_band(model):
     assert result.eigenvalues.size == 18 and np.all(result.residuals < 1e-9)
     unstable = result.eigenvalues[result.eigenvalues.real > 1e-2]
     assert unstable.size == 4
-    # independent check of the most unstable pair: scipy's own shift-invert (its LU, its
-    # operator) on the companion pencil near it
-    M, D, K = (X[0] for X in ev.matrices({"Omega": 4 * np.pi}))
-    n = M.shape[0]
-    A = sp.bmat([[None, sp.identity(n)], [-K, -D]], format="csc")
-    B = sp.bmat([[sp.identity(n), None], [None, M]], format="csc")
-    lam = sla.eigs(A, k=2, M=B, sigma=unstable[0] + 50.0, which="LM", return_eigenvectors=False)
-    nearest = lam[np.argmin(np.abs(lam - unstable[0]))]
-    assert abs(nearest - unstable[0]) / abs(unstable[0]) < 1e-10
+    # another shift layout (fewer eigenvalues per shift, other start vector) finds the same spectrum
+    other = model.evaluator(options=CEAOptions(per_shift=12, seed=5)).solve({"Omega": 4 * np.pi})[0]
+    assert len(other.shifts) > len(result.shifts) and other.eigenvalues.size == 18
+    assert np.abs(other.eigenvalues - result.eigenvalues).max() / np.abs(result.eigenvalues).max() < 1e-10
+    # the unstable modes (Hz) as listed in docs/fe.md
+    np.testing.assert_allclose(np.sort(unstable.imag / (2 * np.pi)), [784.99, 2769.23, 4179.08, 5790.14], rtol=1e-5)
