@@ -199,6 +199,9 @@ class ReducedEvaluator:
         #: BLAS threads while solving (1: batched small eigenproblems lose badly to
         #: threaded LAPACK on a shared machine; None leaves the library's setting)
         self.blas_threads = 1
+        #: threads over blocks of sets (each block one batched LAPACK call); results do not
+        #: depend on it. Use 1 inside multi-process executors.
+        self.threads = 2
 
     def __repr__(self):
         return f"<modelgen evaluator {self.model.name!r} backend='reduced' d={self.d}>"
@@ -229,7 +232,7 @@ class ReducedEvaluator:
         """``(A (N, m, m), valid (N,))``: the first-order matrices of the reduced model."""
         P = self._p(params)
         op = self.system.operating_point(P)
-        return self._state_matrices(P, op), op.valid
+        return self._state_matrices(P, op)[0], op.valid
 
     def _state_matrices(self, P, op) -> np.ndarray:
         c = self.system.coefficients(P, op)
@@ -261,8 +264,7 @@ class ReducedEvaluator:
             A[:, 2 * d:, :d] = law.B @ Nr
             A[:, 2 * d:, d:2 * d] = law.B @ Sr
             A[:, 2 * d:, 2 * d:] = law.A
-        self._singular = self._singular_mass(M)
-        return A
+        return A, self._singular_mass(M)
 
     @staticmethod
     def _singular_mass(M: np.ndarray) -> np.ndarray:
@@ -275,16 +277,23 @@ class ReducedEvaluator:
         from .cea import _blas_threads
 
         P = self._p(params)
-        out = []
+        n = P.shape[1]
+        size = min(CHUNK, max(1, -(-n // max(self.threads, 1))))
+        blocks = [P[:, start:start + size] for start in range(0, n, size)]
         with _blas_threads(self.blas_threads):
-            for start in range(0, P.shape[1], CHUNK):
-                out += self._chunk(P[:, start:start + CHUNK])
-        return out
+            if self.threads > 1 and len(blocks) > 1:
+                from concurrent.futures import ThreadPoolExecutor
+
+                with ThreadPoolExecutor(self.threads) as pool:  # LAPACK releases the GIL
+                    parts = list(pool.map(self._chunk, blocks))
+            else:
+                parts = [self._chunk(block) for block in blocks]
+        return [lam for part in parts for lam in part]
 
     def _chunk(self, P) -> list[np.ndarray]:
         op = self.system.operating_point(P)
-        A = self._state_matrices(P, op)
-        singular = self._singular & op.valid
+        A, singular = self._state_matrices(P, op)
+        singular = singular & op.valid
         ok = op.valid & ~singular
         lam = np.full((P.shape[1], A.shape[1]), np.nan + 0j)
         if ok.any():
