@@ -9,6 +9,7 @@ an executor fill their own registry on first use, so tasks carry names or paths 
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 _MODELS: dict[str, object] = {}
@@ -21,9 +22,9 @@ def model(name_or_path):
     A model loaded by path is afterwards also found by its model name. A model object
     passed in is returned as it is.
     """
-    from .model import Model, load_model
+    from .model import load_model
 
-    if isinstance(name_or_path, Model):
+    if not isinstance(name_or_path, str | os.PathLike):  # already a loaded model
         return name_or_path
     key = str(name_or_path)
     if key not in _MODELS:
