@@ -27,7 +27,7 @@ import sympy as sp
 
 from . import expressions
 from .errors import ModelFileError
-from .spec import ModelSpec
+from .spec import LawSpec, ModelSpec
 
 #: bump when the derivation changes; part of the on-disk cache key
 SYMBOLIC_VERSION = 1
@@ -119,6 +119,28 @@ def _real(name: str) -> sp.Symbol:
     return sp.Symbol(name, real=True)
 
 
+def friction_law(law: LawSpec) -> tuple[FrictionLaw, dict]:
+    """The friction law of a law file alone in sympy, and its namespace (name -> expression).
+
+    Parameters, inputs and states are real symbols named as in the file; definitions are
+    expanded in place. Used by :func:`derive` and by anything that needs the law without a
+    mechanics (e.g. the synthetic procedure generator).
+    """
+    params = tuple(_real(name) for name in law.parameters)
+    inputs = tuple(_real(name) for name in law.inputs)
+    states = tuple(_real(s.name) for s in law.states)
+    namespace = dict(zip(law.parameters, params))
+    namespace.update(dict(zip(law.inputs, inputs)))
+    namespace.update({s.name: sym for s, sym in zip(law.states, states)})
+    law_defs = {}
+    for name, q in law.definitions.items():
+        namespace[name] = law_defs[name] = expressions.to_sympy(q.tree, namespace)
+    rates = sp.Matrix([expressions.to_sympy(s.rate, namespace) for s in law.states]) if states else sp.zeros(0, 1)
+    coefficient = expressions.to_sympy(law.coefficient, namespace)
+    return FrictionLaw(name=law.name, title=law.title, params=params, states=states, inputs=inputs, rates=rates,
+                       coefficient=coefficient, measured=dict(law.measured), definitions=law_defs), namespace
+
+
 def derive(spec: ModelSpec) -> SymbolicModel:
     """Derive the :class:`SymbolicModel` of a composed model spec."""
     mech, law = spec.mechanics, spec.law
@@ -142,21 +164,9 @@ def derive(spec: ModelSpec) -> SymbolicModel:
     # positive stand-ins for contact quantities declared "> 0" (steady-sliding branch)
     positive = {name: sp.Symbol(f"{name}__pos", positive=True) for name in _positive_contact(mech, law)}
 
-    ns_law = {name: psym[name] for name in law.parameters}
-    ns_law.update(dict(zip(law.inputs, inputs)))
-    ns_law.update({s.name: sym for s, sym in zip(law.states, fstates)})
-    law_defs = {}
-    for name, q in law.definitions.items():
-        ns_law[name] = law_defs[name] = expressions.to_sympy(q.tree, ns_law)
-    rates_law = sp.Matrix([expressions.to_sympy(s.rate, ns_law) for s in law.states]) if fstates else sp.zeros(0, 1)
-    coefficient_law = expressions.to_sympy(law.coefficient, ns_law)
-    definitions.update(law_defs)
-
-    law_obj = FrictionLaw(
-        name=law.name, title=law.title, params=tuple(psym[n] for n in law.parameters), states=fstates,
-        inputs=inputs, rates=rates_law, coefficient=coefficient_law, measured=dict(law.measured),
-        definitions=law_defs,
-    )
+    law_obj, ns_law = friction_law(law)
+    rates_law, coefficient_law = law_obj.rates, law_obj.coefficient
+    definitions.update(law_obj.definitions)
 
     def mech_expr(tree, contact_values):
         ns = dict(ns_mech)
@@ -208,8 +218,8 @@ def derive(spec: ModelSpec) -> SymbolicModel:
         expr = expr.subs({sym: contact[name] for name, sym in zip(law.inputs, inputs)})
         conditions.append((cond.reason, _tidy(expr.subs(at_rest).subs(to_eq))))
 
-    solution, chain, notes, extra, polynomial = _solve_equilibrium(equations, list(mad), defaults, conditions, to_eq, spec, coords,
-                                                 _contact_coords(contact, coords, velocities))
+    solution, chain, notes, extra, polynomial = _solve_equilibrium(
+        equations, list(mad), defaults, conditions, to_eq, spec, coords, _contact_coords(contact, coords, velocities))
     residual = sp.Matrix(equations).subs(to_eq)
     if solution is not None:
         chain = [(to_eq[u], _tidy(value.subs(to_eq))) for u, value in chain]
