@@ -14,13 +14,13 @@ N_APPS, DURATION, RATE = 20, 10.0, 100.0
 
 @pytest.fixture(scope="module")
 def generated():
-    return synth.generate(N_APPS, seed=3, duration=DURATION, rate=RATE)
+    return synth.generate(N_APPS, seed=3, duration=DURATION, rate=RATE, schedule="drags")
 
 
 @pytest.fixture(scope="module", params=["parquet", "csv"])
 def written(request, tmp_path_factory):
     path = tmp_path_factory.mktemp("rt") / f"proc.{request.param}"
-    synthesize(path, n_applications=N_APPS, seed=3, duration=DURATION, rate=RATE)
+    synthesize(path, n_applications=N_APPS, seed=3, duration=DURATION, rate=RATE, schedule="drags")
     return path
 
 
@@ -93,8 +93,8 @@ def test_applications_span_batches(tmp_path, monkeypatch):
 
     monkeypatch.setattr(read, "BATCH_ROWS", 333)
     path = tmp_path / "p.parquet"
-    synthesize(path, n_applications=4, seed=1, duration=5.0, rate=100.0)
-    ref = synth.generate(4, seed=1, duration=5.0, rate=100.0)
+    synthesize(path, n_applications=4, seed=1, duration=5.0, rate=100.0, schedule="drags")
+    ref = synth.generate(4, seed=1, duration=5.0, rate=100.0, schedule="drags")
     apps = list(open_procedure(path).applications())
     assert [a.n_samples for a in apps] == [500] * 4
     np.testing.assert_array_equal(apps[3].temperature, ref.measured["temperature"][3])

@@ -22,16 +22,21 @@ def test_parameter_map():
 
 def test_mapped_law_gives_identical_trajectories():
     """Integrating with (model params, s*P) reproduces (tribometer params, P) exactly."""
-    proc = synth.generate(6, seed=5, duration=20.0)
-    power = np.abs(proc.truth["normal_force"] * proc.truth["velocity"])
+    from modelgen.data.truthlaw import simulate
+    from modelgen.paths import models_dir
+
+    proc = synth.generate(6, seed=5, duration=20.0, schedule="drags")
+    force, speed = proc.truth["normal_force"].as_2d(), proc.truth["velocity"].as_2d()
+    power = np.abs(force * speed)
     s = scale_factor(7.5, reference_power(power.mean(axis=1)))
     assert 0.005 < s < 0.02
-    mu0, T0 = proc.truth["mu_law"][:, 0], proc.truth["temperature"][:, 0]
-    mu_a, T_a = synth.integrate_law(proc.params, power, 0.01, mu0, T0)
-    mu_b, T_b = synth.integrate_law(to_model_units(proc.params, s), s * power, 0.01, mu0, T0)
-    np.testing.assert_allclose(mu_b, mu_a, rtol=1e-12)
-    np.testing.assert_allclose(T_b, T_a, rtol=1e-12)
-    np.testing.assert_allclose(mu_a, proc.truth["mu_law"], rtol=1e-12)
+    start = {"mu": proc.truth["mu_law"][:, 0], "T_p": proc.truth["temperature"][:, 0]}
+    law = models_dir() / "ostermeyer.toml"
+    a = simulate(law, proc.params, {"F_n": force, "v_r": speed}, 0.01, start)
+    b = simulate(law, to_model_units(proc.params, s), {"F_n": s * force, "v_r": speed}, 0.01, start)
+    np.testing.assert_allclose(b["mu"], a["mu"], rtol=1e-12)
+    np.testing.assert_allclose(b["T_p"], a["T_p"], rtol=1e-12)
+    np.testing.assert_allclose(a["mu"], proc.truth["mu_law"].as_2d(), rtol=1e-12)
     # steady states agree as well, and differ from an unmapped evaluation
     mu_ss, T_ss = steady_state(proc.params, 700.0)
     mu_m, T_m = steady_state(to_model_units(proc.params, s), 700.0 * s)

@@ -6,6 +6,9 @@ import json
 
 import click
 
+from ..data.procfile import MAX_APPLICATIONS
+from ..data.synth import DURATION_RANGE, MAX_TOTAL_SAMPLES, RATE_RANGE
+
 COLUMNS_HELP = ("Map documented names (time, application, mu, temperature, normal_force, "
                 "velocity) to the file's columns, e.g. mu=COF,temperature=T_disc.")
 
@@ -81,24 +84,61 @@ def info(file, columns, plot_out, as_json):
     click.echo("\n".join(lines))
 
 
+class FiniteFloat(click.FloatRange):
+    """A float in a closed range; nan and inf are refused (click's FloatRange lets nan through)."""
+
+    def convert(self, value, param, ctx):
+        import math
+
+        number = click.FLOAT.convert(value, param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"{value!r} is not a finite number.", param, ctx)
+        return super().convert(number, param, ctx)
+
+
 @command.command("synth")
 @click.option("--out", "out", type=click.Path(dir_okay=False), required=True,
               help="Output file, .parquet/.pq or .csv; the ground truth goes beside it "
                    "as <stem>.truth.parquet.")
-@click.option("--applications", "n_applications", type=click.IntRange(min=1), default=461,
-              show_default=True, help="Number of brake applications.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
-@click.option("--duration", type=click.FloatRange(min=0, min_open=True), default=50.0,
-              show_default=True, help="Duration of one application, s.")
-@click.option("--rate", type=click.FloatRange(min=0, min_open=True), default=100.0,
-              show_default=True, help="Sampling rate, Hz.")
+@click.option("--procedure", default=None, metavar="NAME|FILE",
+              help="Procedure file (truth law, nominal parameters, schedule) or a shipped name "
+                   "[default: ostermeyer_ak_master].")
+@click.option("--law", "law", type=click.Path(dir_okay=False), default=None,
+              help="A friction-law file as the truth instead of a procedure; its defaults are the "
+                   "nominal parameters in tribometer units.")
+@click.option("--scatter", type=FiniteFloat(0.0, 2.0), default=None,
+              help="With --law: log-normal scatter (standard deviation of ln) of every parameter "
+                   "[default: 0].")
+@click.option("--schedule", default=None, metavar="NAME|FILE",
+              help="Schedule replacing the procedure's: ak_master, drags, stops, velocity_steps or a file.")
+@click.option("--applications", "n_applications", type=click.IntRange(1, MAX_APPLICATIONS), default=None,
+              help=f"Number of brake applications, 1 to {MAX_APPLICATIONS:,}; the blocks are scaled "
+                   "[default: the schedule's, 461 for ak_master].")
+@click.option("--seed", type=click.IntRange(0, 2**63 - 1), default=0, show_default=True,
+              help="Random seed, 0 to 2**63 - 1.")
+@click.option("--duration", type=FiniteFloat(*DURATION_RANGE), default=None,
+              help=f"Mean loaded duration of an application, s ({DURATION_RANGE[0]:g} to "
+                   f"{DURATION_RANGE[1]:g}) [default: the schedule's, 50].")
+@click.option("--rate", type=FiniteFloat(*RATE_RANGE), default=100.0, show_default=True,
+              help=f"Sampling rate, Hz ({RATE_RANGE[0]:g} to {RATE_RANGE[1]:g}).")
+@click.option("--artefacts", type=click.Choice(["none", "realistic"]), default="realistic", show_default=True,
+              help="Rig artefacts: unloaded lead-in/out with force noise, a force offset, dropouts, spikes.")
 @click.option("--no-model-error", "no_model_error", is_flag=True,
-              help="Leave out the patch process the Ostermeyer law does not contain.")
-def synth(out, n_applications, seed, duration, rate, no_model_error):
-    """Write a synthetic AUT-like tribometer procedure with known ground truth."""
+              help="Leave out the patch process the truth law does not contain.")
+def synth(out, procedure, law, scatter, schedule, n_applications, seed, duration, rate, artefacts,
+          no_model_error):
+    """Write a synthetic tribometer procedure with known ground truth.
+
+    At most MAX_TOTAL_SAMPLES loaded samples in all (applications x duration x rate).
+    """
     from ..data import synthesize
 
-    truth = synthesize(out, n_applications=n_applications, seed=seed, duration=duration,
-                       rate=rate, model_error=not no_model_error)
-    click.echo(f"wrote {out} ({n_applications} applications, "
-               f"{int(round(duration * rate)) * n_applications:,} samples); ground truth {truth}")
+    info = {}
+    truth = synthesize(out, n_applications=n_applications, seed=seed, duration=duration, rate=rate,
+                       model_error=not no_model_error, procedure=procedure, schedule=schedule, law=law,
+                       scatter=scatter, artefacts=artefacts, report=info)
+    click.echo(f"wrote {out} ({info['n_applications']} applications, {info['n_rows']:,} rows, "
+               f"{info['procedure']} / {info['schedule']}, artefacts {artefacts}); ground truth {truth}")
+
+
+synth.help = synth.help.replace("MAX_TOTAL_SAMPLES", f"{MAX_TOTAL_SAMPLES:,}")

@@ -5,13 +5,18 @@
     for app in proc.applications():      # one at a time, in id order
         app.mu, app.temperature, app.status, app.reason
 
-See ``docs/data.md`` for the file format, the checks and the synthetic generator.
+    synthesize("p.parquet", procedure="my_procedure.toml", artefacts="realistic")
+
+See ``docs/data.md`` for the file format, the checks, the synthetic generator and its
+procedure files.
 """
 
 from __future__ import annotations
 
+from .procfile import ProcedureSpec, load_procedure
 from .read import COLUMNS, Application, Procedure, open_procedure, parse_column_mapping
-from .synth import default_procedure, read_truth, synthesize, truth_path
+from .synth import default_procedure, generate, read_artefacts, read_truth, synthesize, truth_path
 
 __all__ = ["COLUMNS", "Application", "Procedure", "open_procedure", "parse_column_mapping",
-           "synthesize", "default_procedure", "read_truth", "truth_path"]
+           "synthesize", "generate", "default_procedure", "read_truth", "read_artefacts", "truth_path",
+           "load_procedure", "ProcedureSpec"]

@@ -1,295 +1,502 @@
-"""Synthetic AUT-like tribometer procedure with known ground truth.
+"""Synthetic tribometer procedures with known ground truth.
 
-A pin of 2 cm² (2 cm along the sliding direction, 1 cm across) is pressed on a rotating
-disc. Each application has a set pressure and sliding speed; the friction-power level
-``F_n * v`` is raised in blocks over the procedure. Inside an application the normal
-force ramps in from 10 % to its set value, which together with the disc-temperature
-transient makes the Ostermeyer parameters identifiable.
+A procedure file (``modelgen/models/procedures/``, or the user's) names the truth — any
+friction-law file with nominal parameters and log-normal scatter in tribometer units —
+and a schedule of blocks (stop brakings, drag brakings, pressure steps, velocity steps,
+pauses). The default is an AK-Master-type (SAE J2522) sequence with the Ostermeyer law.
+The generator
 
-Friction follows the Ostermeyer law (tribometer units: ``r = F_n * v`` in W, T in °C)::
+1. lays out the applications (:mod:`.schedule`), draws the true parameters per
+   application (aleatory variability),
+2. integrates the disc thermal model (for a law without a temperature state) and the
+   law's states over all applications at once, carrying the states across the pauses
+   (:mod:`.truthlaw`), and evaluates the law's coefficient,
+3. modulates the coefficient by a patch process the law does not contain (the model
+   error, switchable), adds sensor noise and drift, and with ``artefacts="realistic"``
+   the rig artefacts of :mod:`.artefacts`,
+4. writes the measurement file and ``<stem>.truth.parquet`` in chunks of applications
+   (memory does not grow with the procedure), both through temporary files that are
+   moved into place at the end (:mod:`modelgen.report.atomic`).
 
-    mu'  = -alpha * ((beta + |r|) * mu - gamma * T_p)
-    T_p' = -delta * (T_p - T0 - epsilon * |r|)
-
-with parameters drawn per application around a nominal set (aleatory variability). The
-disc temperature and the friction state are carried over between applications; the disc
-cools towards ambient in the pause, the friction state is frozen while not sliding.
-
-On top of the law (switch off with ``model_error=False``) a slower patch process the law
-does not contain modulates the coefficient of friction: a wear/patch memory that wanders
-from application to application (continuous across application boundaries, so it drifts
-inside each application) and a patch growth/destruction cycle of 15–40 s period. The
-measured signals add white sensor noise and a small slow drift of the sensors.
-
-The law is linear in (mu, T_p) for a given r(t); each sample step is integrated exactly
-with r held at the interval's midpoint value, vectorised over all applications. The
-carried-over state is found from the affine end-of-application maps (one pass with unit
-initial states), so the procedure costs two vectorised sweeps, not one per application.
+Random streams (from ``seed``): parameters, model error, sensor noise, sensor drift and
+artefacts are independent, so switching the model error or the artefacts off keeps
+everything else identical.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import UserError
+from . import artefacts as _art
+from .procfile import MAX_APPLICATIONS, ProcedureSpec, load_procedure
+from .schedule import Plan, make_plan, profiles
 
-GENERATOR_VERSION = "1"
-
-#: pin contact area, m² (2 cm x 1 cm)
-PIN_AREA = 2.0e-4
-#: set pressures of the schedule, MPa; normal force = pressure * PIN_AREA
-PRESSURES_MPA = (0.5, 1.0, 1.5)
-#: friction-power levels F_n * v of the blocks, W (geometric, lowest to highest)
-POWER_LEVELS_W = (250.0, 2500.0)
-#: number of power blocks for a full-length procedure
-N_BLOCKS = 12
-#: normal-force ramp-in: start fraction of the set force and ramp duration (s)
-RAMP_START_FRACTION = 0.1
-RAMP_SECONDS = 3.0
-#: pause between applications (s), disc cooling rate in the pause (1/s), ambient (°C)
-PAUSE_SECONDS = 60.0
-PAUSE_COOLING_RATE = 1.6e-3
-AMBIENT_C = 25.0
-#: disc temperature at the start of application 1 (after bedding-in), °C
-INITIAL_TEMPERATURE_C = 107.0
-
-#: nominal Ostermeyer parameters, tribometer units (r in W, T in °C, t in s)
-NOMINAL = {
-    "alpha": 1.0e-4,     # 1/(W s)
-    "beta": 3000.0,      # W
-    "gamma": 10.7,       # W/°C
-    "delta": 0.08,       # 1/s
-    "epsilon": 0.04,     # °C/W
-    "T0": 110.0,         # °C
-}
-#: per-application log-normal scatter of each parameter (standard deviation of ln)
-SCATTER = {"alpha": 0.15, "beta": 0.06, "gamma": 0.04, "delta": 0.10, "epsilon": 0.08, "T0": 0.04}
-PARAMETER_NAMES = tuple(NOMINAL)
-
-#: model-error process (relative modulation of mu)
-MEMORY_SIGMA = 0.025      # stationary std of the application-to-application patch memory
-MEMORY_CORRELATION = 0.97  # lag-1 correlation of the memory between applications
-CYCLE_AMPLITUDE = 0.008   # relative amplitude of the patch growth/destruction cycle
-CYCLE_PERIOD_S = (15.0, 40.0)
-#   wear, and with it the patch turnover, grows with friction power: the cycle amplitude
-#   scales as (P / PATCH_POWER_W) ** PATCH_POWER_EXPONENT
-PATCH_POWER_W = 700.0
-PATCH_POWER_EXPONENT = 1.0
-
-#: sensor noise (standard deviations) and drift
-NOISE = {"mu": 0.0025, "temperature": 0.3, "normal_force": 0.003, "velocity": 0.002}
-#   normal_force and velocity noise are relative to the set value
-TEMPERATURE_DRIFT_C = 1.5   # temperature sensor drift over the whole procedure, °C
-MU_DRIFT_SIGMA = 0.001      # std of the slow random-walk offset of the COF sensor
-
+GENERATOR_VERSION = "2"
 COLUMNS = ("time", "application", "mu", "temperature", "normal_force", "velocity")
+ARTEFACT_MODES = ("none", "realistic")
+#: bounds of the arguments (also the CLI's option ranges)
+MAX_TOTAL_SAMPLES = 50_000_000
+RATE_RANGE = (1.0, 100_000.0)        # Hz
+DURATION_RANGE = (0.01, 86_400.0)    # s, mean loaded duration of an application
+MAX_SEED = 2**63 - 1
+#: loaded samples per written chunk of applications
+ROWS_PER_CHUNK = 1 << 18
+#: memory a linear law may use to get its trajectories from one sweep instead of two
+ONE_SWEEP_BYTES = 160 * 2**20
+#: per-sample columns of the truth file (besides state_<name> columns)
+TRUTH_SIGNALS = ("mu", "mu_law", "temperature", "normal_force", "velocity", "patch")
 
 
-@dataclass(frozen=True)
-class Schedule:
-    """Set values per application, arrays of shape (n_applications,)."""
+class Ragged:
+    """Per-application arrays of different lengths: ``values`` flat, ``offsets`` (n + 1,).
 
-    pressure_mpa: np.ndarray
-    normal_force: np.ndarray   # N
-    velocity: np.ndarray       # m/s
-    block: np.ndarray          # block index, 0-based
+    ``r[i]`` is application i's array (a view); ``r[a:b]`` a Ragged; ``r[:, k]`` the k-th
+    sample of every application; ``mean/min/max(axis=1)`` per application; NumPy
+    arithmetic between Raggeds of the same layout (or with scalars) gives a Ragged.
+    """
+
+    __array_priority__ = 100
+
+    def __init__(self, values, offsets):
+        self.values = np.asarray(values)
+        self.offsets = np.asarray(offsets, dtype=np.int64)
+
+    def __len__(self):
+        return len(self.offsets) - 1
 
     @property
-    def power(self) -> np.ndarray:
-        """Set friction-power level F_n * v, W."""
-        return self.normal_force * self.velocity
+    def lengths(self) -> np.ndarray:
+        return np.diff(self.offsets)
 
+    @property
+    def shape(self) -> tuple:
+        return (len(self), int(self.lengths.max()) if len(self) else 0)
 
-def schedule(n_applications: int) -> Schedule:
-    """The block schedule: power levels rise geometrically, pressures cycle inside a block.
+    def __getitem__(self, key):
+        if isinstance(key, tuple):
+            rows, k = key
+            if not isinstance(rows, slice):
+                return self[rows][k]
+            sub = self[rows] if rows != slice(None) else self
+            idx = np.where(np.asarray(k) < 0, sub.offsets[1:] + k, sub.offsets[:-1] + k)
+            return sub.values[idx]
+        if isinstance(key, slice):
+            lo, hi, step = key.indices(len(self))
+            if step != 1:
+                raise IndexError("Ragged slices take step 1")
+            return Ragged(self.values[self.offsets[lo]:self.offsets[max(hi, lo)]],
+                          self.offsets[lo:max(hi, lo) + 1] - self.offsets[lo])
+        i = int(key)
+        if i < 0:
+            i += len(self)
+        return self.values[self.offsets[i]:self.offsets[i + 1]]
 
-    Each block holds one power level; inside it the applications cycle through
-    :data:`PRESSURES_MPA` with the speed set so that ``F_n * v`` stays at the level.
-    """
-    n = n_applications
-    n_blocks = min(N_BLOCKS, n)
-    block = (np.arange(n) * n_blocks) // n
-    lo, hi = POWER_LEVELS_W
-    levels = lo * (hi / lo) ** (np.arange(n_blocks) / max(n_blocks - 1, 1))
-    start_of_block = np.searchsorted(block, block)
-    pressure = np.asarray(PRESSURES_MPA)[(np.arange(n) - start_of_block) % len(PRESSURES_MPA)]
-    force = pressure * 1.0e6 * PIN_AREA
-    velocity = levels[block] / force
-    return Schedule(pressure, force, velocity, block)
+    def __iter__(self):
+        return (self[i] for i in range(len(self)))
 
+    def ravel(self) -> np.ndarray:
+        return self.values
 
-def draw_parameters(rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:
-    """Per-application true Ostermeyer parameters (log-normal around :data:`NOMINAL`)."""
-    return {
-        name: NOMINAL[name] * np.exp(SCATTER[name] * rng.standard_normal(n))
-        for name in PARAMETER_NAMES
-    }
+    def as_2d(self) -> np.ndarray:
+        """(n, length) view when every application has the same length (ValueError otherwise)."""
+        lengths = self.lengths
+        if len(lengths) and not np.all(lengths == lengths[0]):
+            raise ValueError("applications have different lengths")
+        return self.values.reshape(len(self), -1)
 
+    def _reduce(self, ufunc, axis):
+        if axis is None:
+            return ufunc.reduce(self.values)
+        if axis not in (1, -1):
+            raise ValueError("Ragged reduces over axis None or 1")
+        return ufunc.reduceat(self.values, self.offsets[:-1])
 
-def set_profiles(sched: Schedule, time: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Noise-free normal force and speed, each (n_applications, n_samples).
+    def mean(self, axis=None):
+        if axis is None:
+            return float(self.values.mean())
+        return self._reduce(np.add, axis) / self.lengths
 
-    time: (n_samples,) seconds since the start of the application.
-    """
-    ramp = np.clip(time / RAMP_SECONDS, 0.0, 1.0)
-    shape = RAMP_START_FRACTION + (1.0 - RAMP_START_FRACTION) * (0.5 - 0.5 * np.cos(np.pi * ramp))
-    force = sched.normal_force[:, None] * shape[None, :]
-    velocity = np.broadcast_to(sched.velocity[:, None], force.shape)
-    return force, np.array(velocity)
+    def min(self, axis=None):
+        return self._reduce(np.minimum, axis)
 
+    def max(self, axis=None):
+        return self._reduce(np.maximum, axis)
 
-def _step(mu, T, r, dt, p):
-    """Exact step of the Ostermeyer law over dt with |r| held constant (arrays broadcast)."""
-    a = p["alpha"] * (p["beta"] + r)
-    d = p["delta"]
-    T_inf = p["T0"] + p["epsilon"] * r
-    ea = np.exp(-a * dt)
-    ed = np.exp(-d * dt)
-    diff = a - d
-    small = np.abs(diff * dt) < 1e-8
-    # (ed - ea) / (a - d), with its limit dt*ea where a == d
-    mix = np.where(small, dt * ea, (ed - ea) / np.where(small, 1.0, diff))
-    b = p["alpha"] * p["gamma"]
-    mu_next = mu * ea + b * (T_inf * (1.0 - ea) / a + (T - T_inf) * mix)
-    T_next = T_inf + (T - T_inf) * ed
-    return mu_next, T_next
+    def __array_ufunc__(self, ufunc, method, *inputs, **kwargs):
+        if method != "__call__" or kwargs:
+            return NotImplemented
+        args = []
+        for x in inputs:
+            if isinstance(x, Ragged):
+                if not np.array_equal(x.offsets, self.offsets):
+                    raise ValueError("Ragged operands have different layouts")
+                args.append(x.values)
+            elif np.ndim(x) == 0:
+                args.append(x)
+            else:
+                return NotImplemented
+        return Ragged(ufunc(*args), self.offsets)
 
+    def __add__(self, other):
+        return np.add(self, other)
 
-def integrate_law(params, power, dt, mu0, T0_state, store=True):
-    """Integrate the Ostermeyer law over each application.
+    def __radd__(self, other):
+        return np.add(other, self)
 
-    params: name -> (n_apps,) or scalar; power: |r| = |F_n v|, (n_apps, n_samples) W;
-    mu0, T0_state: start states (n_apps,) or broadcastable (k, n_apps).
-    Returns (mu, T) of shape (..., n_apps, n_samples) if store, else the end states.
-    """
-    mu = np.asarray(mu0, dtype=float)
-    T = np.asarray(T0_state, dtype=float)
-    n_samples = power.shape[-1]
-    mid = 0.5 * (power[:, 1:] + power[:, :-1])
-    if store:
-        mu_out = np.empty(np.broadcast_shapes(mu.shape, T.shape) + (n_samples,))
-        T_out = np.empty_like(mu_out)
-        mu_out[..., 0] = mu
-        T_out[..., 0] = T
-    for k in range(n_samples - 1):
-        mu, T = _step(mu, T, mid[:, k], dt, params)
-        if store:
-            mu_out[..., k + 1] = mu
-            T_out[..., k + 1] = T
-    return (mu_out, T_out) if store else (mu, T)
+    def __sub__(self, other):
+        return np.subtract(self, other)
 
+    def __rsub__(self, other):
+        return np.subtract(other, self)
 
-def carried_over_starts(params, power, dt, n_apps):
-    """Start states (mu, T_p) of every application, carrying the state across pauses.
+    def __mul__(self, other):
+        return np.multiply(self, other)
 
-    One vectorised sweep with unit start states gives each application's affine map
-    end = Phi @ start + c; the carry-over is then a cheap loop over applications.
-    """
-    mu_s = np.array([0.0, 1.0, 0.0])[:, None]
-    T_s = np.array([0.0, 0.0, 1.0])[:, None]
-    mu_e, T_e = integrate_law(params, power, dt, mu_s, T_s, store=False)
-    c_mu, c_T = mu_e[0], T_e[0]
-    phi_mm, phi_mT = mu_e[1] - c_mu, mu_e[2] - c_mu
-    phi_TT = T_e[2] - c_T
-    cool = math.exp(-PAUSE_COOLING_RATE * PAUSE_SECONDS)
-    mu_start = np.empty(n_apps)
-    T_start = np.empty(n_apps)
-    T = INITIAL_TEMPERATURE_C
-    r0 = power[0, 0]
-    mu = params["gamma"][0] * T / (params["beta"][0] + r0)  # quasi-steady start
-    for i in range(n_apps):
-        mu_start[i], T_start[i] = mu, T
-        mu, T = phi_mm[i] * mu + phi_mT[i] * T + c_mu[i], phi_TT[i] * T + c_T[i]
-        T = AMBIENT_C + (T - AMBIENT_C) * cool
-    return mu_start, T_start
+    def __rmul__(self, other):
+        return np.multiply(other, self)
 
+    def __truediv__(self, other):
+        return np.divide(self, other)
 
-def model_error(rng: np.random.Generator, n_apps: int, time: np.ndarray, duration: float,
-                power: np.ndarray):
-    """Relative modulation of mu by the patch process, (n_apps, n_samples).
+    def __neg__(self):
+        return np.negative(self)
 
-    Memory: an AR(1) sequence over application boundaries, linearly interpolated over
-    each application (so it drifts within one). Cycle: a sinusoid of random period and
-    phase per application.
-    """
-    rho = MEMORY_CORRELATION
-    shocks = rng.standard_normal(n_apps + 1) * MEMORY_SIGMA * math.sqrt(1.0 - rho * rho)
-    memory = np.empty(n_apps + 1)
-    memory[0] = MEMORY_SIGMA * rng.standard_normal()
-    for i in range(1, n_apps + 1):
-        memory[i] = rho * memory[i - 1] + shocks[i]
-    frac = time / duration
-    drift = memory[:-1, None] + (memory[1:] - memory[:-1])[:, None] * frac[None, :]
-    period = rng.uniform(*CYCLE_PERIOD_S, n_apps)
-    phase = rng.uniform(0.0, 2.0 * np.pi, n_apps)
-    amp = CYCLE_AMPLITUDE * rng.uniform(0.5, 1.5, n_apps)
-    amp = amp * (power / PATCH_POWER_W) ** PATCH_POWER_EXPONENT
-    cycle = amp[:, None] * np.sin(2.0 * np.pi * time[None, :] / period[:, None] + phase[:, None])
-    return drift + cycle
+    def __abs__(self):
+        return np.abs(self)
 
 
 @dataclass
 class Procedure:
-    """A generated procedure in memory: noise-free truth and measured signals.
+    """A generated procedure in memory.
 
-    Signal arrays are (n_applications, n_samples); parameter arrays (n_applications,).
+    ``measured`` / ``truth``: column -> :class:`Ragged` over the rows of each application
+    (the rows of the measurement file); ``params``: true parameters (n,) per name;
+    ``per_application``: set values, block, type, artefact counts (n,) per name;
+    ``plan``: the schedule layout.
     """
 
-    time: np.ndarray            # (n_apps, n_samples) procedure time, s
+    spec: ProcedureSpec
+    plan: Plan
     params: dict
-    schedule: Schedule
-    truth: dict                 # noise-free: mu, mu_law, temperature, normal_force, velocity, patch
-    measured: dict              # time-aligned measured columns
+    per_application: dict
+    measured: dict
+    truth: dict
     model_error: bool
+    artefacts: str
+    metadata: dict
+
+    @property
+    def time(self) -> Ragged:
+        return self.measured["time"]
+
+    @property
+    def n_applications(self) -> int:
+        return self.plan.n
 
 
-def generate(n_applications=461, seed=0, duration=50.0, rate=100.0, model_error_on=True):
-    """Generate the procedure in memory (see module docstring). Returns :class:`Procedure`."""
-    n_apps = int(n_applications)
-    n_samples = int(round(duration * rate))
-    if n_apps < 1:
-        raise UserError(f"--applications must be >= 1 (got {n_applications})")
-    if n_samples < 100:
-        raise UserError(f"duration * rate must give >= 100 samples (got {n_samples})")
-    dt = 1.0 / rate
-    seq = np.random.SeedSequence(seed)
-    rng_par, rng_err, rng_noise, rng_drift = (np.random.default_rng(s) for s in seq.spawn(4))
+# --------------------------------------------------------------------------- arguments
 
-    sched = schedule(n_apps)
-    params = draw_parameters(rng_par, n_apps)
-    t_local = np.arange(n_samples) * dt
-    force, velocity = set_profiles(sched, t_local)
-    power = np.abs(force * velocity)
-    mu_start, T_start = carried_over_starts(params, power, dt, n_apps)
-    mu_law, temp = integrate_law(params, power, dt, mu_start, T_start)
-    patch = (model_error(rng_err, n_apps, t_local, duration, sched.power) if model_error_on
-             else np.zeros_like(mu_law))
-    mu_true = mu_law * (1.0 + patch)
 
-    time = (np.arange(n_apps) * (n_samples * dt))[:, None] + t_local[None, :]
-    total = time[-1, -1] if time.size else 1.0
-    t_drift = TEMPERATURE_DRIFT_C * time / total
-    walk = np.cumsum(rng_drift.standard_normal(n_apps + 1))
-    walk = MU_DRIFT_SIGMA * (walk - walk.mean()) / max(walk.std(), 1e-12)
-    mu_drift = np.interp(time.ravel(), np.linspace(0.0, total, n_apps + 1), walk).reshape(time.shape)
-    shape = mu_true.shape
-    measured = {
-        "time": time,
-        "application": np.broadcast_to(np.arange(1, n_apps + 1)[:, None], shape),
-        "mu": mu_true + mu_drift + NOISE["mu"] * rng_noise.standard_normal(shape),
-        "temperature": temp + t_drift + NOISE["temperature"] * rng_noise.standard_normal(shape),
-        "normal_force": force * (1.0 + NOISE["normal_force"] * rng_noise.standard_normal(shape)),
-        "velocity": velocity * (1.0 + NOISE["velocity"] * rng_noise.standard_normal(shape)),
-    }
-    truth = {"mu": mu_true, "mu_law": mu_law, "temperature": temp, "normal_force": force,
-             "velocity": velocity, "patch": patch}
-    return Procedure(time, params, sched, truth, measured, model_error_on)
+def _check_arguments(n_applications, seed, duration, rate, artefacts):
+    def number(name, value):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise UserError(f"{name} must be a number, got {value!r}")
+        return float(value)
+
+    if isinstance(n_applications, bool) or not isinstance(n_applications, (int, np.integer)) \
+            or not 1 <= n_applications <= MAX_APPLICATIONS:
+        raise UserError(f"applications must be an integer in [1, {MAX_APPLICATIONS}], got {n_applications!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= MAX_SEED:
+        raise UserError(f"seed must be an integer in [0, 2**63 - 1], got {seed!r}")
+    for name, value, (lo, hi) in (("duration", duration, DURATION_RANGE), ("rate", rate, RATE_RANGE)):
+        x = number(name, value)
+        if not (math.isfinite(x) and lo <= x <= hi):
+            raise UserError(f"{name} must be finite and in [{lo:g}, {hi:g}], got {value!r}")
+    if artefacts not in ARTEFACT_MODES:
+        raise UserError(f"artefacts must be one of {', '.join(ARTEFACT_MODES)}, got {artefacts!r}")
+
+
+def _spec(procedure, schedule, law, scatter) -> ProcedureSpec:
+    if isinstance(procedure, ProcedureSpec):
+        if schedule is not None or law is not None or scatter is not None:
+            raise UserError("a ProcedureSpec already holds its schedule and law")
+        return procedure
+    return load_procedure(procedure, schedule=schedule, law=law, scatter=scatter)
+
+
+# --------------------------------------------------------------------------- generation
+
+
+class _Generator:
+    """Draws and integrates everything once; :meth:`chunks` yields the rows to write."""
+
+    def __init__(self, spec: ProcedureSpec, n_applications, seed, duration, rate, model_error, artefacts):
+        from . import truthlaw
+
+        n_applications = spec.schedule.applications if n_applications is None else n_applications
+        duration = spec.schedule.duration if duration is None else duration
+        _check_arguments(n_applications, seed, duration, rate, artefacts)
+        self.spec, self.seed, self.model_error, self.artefacts = spec, int(seed), bool(model_error), artefacts
+        realistic = artefacts == "realistic"
+        settings = spec.artefacts
+        margin = settings.lead_in_max   # in both modes, so the loaded samples keep their time stamps
+        total = int(round(n_applications * duration * rate))
+        if total > MAX_TOTAL_SAMPLES:
+            raise UserError(f"{n_applications} applications x {duration:g} s x {rate:g} Hz = {total:,} samples; "
+                            f"at most {MAX_TOTAL_SAMPLES:,}")
+        plan = make_plan(spec.schedule, spec.rig, int(n_applications), float(duration), float(rate), margin)
+        self.plan = plan
+        if realistic:
+            self._check_pauses(settings)
+        n = plan.n
+        streams = np.random.SeedSequence(self.seed).spawn(5)
+        rng_par, self.rng_err, self.rng_noise, rng_drift, self.rng_art = (np.random.default_rng(s) for s in streams)
+        self.params = {name: nom.nominal * np.exp(nom.scatter * rng_par.standard_normal(n))
+                       for name, nom in spec.parameters.items()}
+        self.offsets = plan.offsets
+        self._art = (_art.draw_plan(self.rng_art, settings, plan.n_samples, plan.rate) if realistic
+                     else _art.none_plan(n))
+        self._draw_model_error(n)
+        self.total_time = float(plan.t_start[-1] + plan.n_samples[-1] * plan.dt)
+        walk = np.cumsum(rng_drift.standard_normal(n + 1))
+        self.mu_walk = spec.noise.mu_drift * (walk - walk.mean()) / max(walk.std(), 1e-12)
+
+        self.law = truthlaw.compiled(spec.law)
+        self.disc = None
+        if spec.temperature_state is None:
+            rig = spec.rig
+            thermal = truthlaw.thermal_model(rig.ambient, rig.thermal_rise, rig.thermal_time_constant)
+            self.disc = self._integrate(thermal, {}, [rig.initial_temperature], 0,
+                                        lambda apps, k: list(profiles(plan, apps, k)))[0]
+        self.states = []
+        if self.law.states:
+            self.states = self._integrate_law()
+
+    def _check_pauses(self, settings) -> None:
+        need = settings.lead_in_max + settings.lead_out_max
+        short = np.flatnonzero(self.plan.pause[:-1] < need)
+        if short.size:
+            name = self.plan.block_names[self.plan.block[short[0]]]
+            raise UserError(f"block {name!r}: a pause of {self.plan.pause[short[0]]:g} s leaves no room for the "
+                            f"unloaded lead-out and lead-in of --artefacts realistic (needs >= {need:g} s)",
+                            source=str(self.spec.schedule.path))
+
+    def _draw_model_error(self, n):
+        me = self.spec.model_error
+        rho = me.memory_correlation
+        shocks = self.rng_err.standard_normal(n + 1) * me.memory_sigma * math.sqrt(1.0 - rho * rho)
+        memory = np.empty(n + 1)
+        memory[0] = me.memory_sigma * self.rng_err.standard_normal()
+        for i in range(1, n + 1):
+            memory[i] = rho * memory[i - 1] + shocks[i]
+        self.memory = memory
+        self.period = self.rng_err.uniform(me.cycle_period_min, me.cycle_period_max, n)
+        self.phase = self.rng_err.uniform(0.0, 2.0 * np.pi, n)
+        self.amplitude = me.cycle_amplitude * self.rng_err.uniform(0.5, 1.5, n)
+
+    def _inputs(self, apps, k):
+        """The law's inputs (list of (B, K)) at loaded samples k of applications apps."""
+        force, speed = profiles(self.plan, apps, k)
+        columns = {"normal_force": force, "velocity": speed}
+        if self.disc is not None and "temperature" in self.spec.inputs.values():
+            last = self.plan.n_samples[apps][:, None] - 1
+            columns["temperature"] = self.disc[self.offsets[apps][:, None] + np.minimum(k, last)]
+        return [columns[self.spec.inputs[name]] for name in self.law.inputs]
+
+    def _integrate(self, law, params, first, temperature_index, inputs):
+        from . import truthlaw
+
+        plan = self.plan
+        integ = truthlaw.Integrator(law, plan.n_samples, plan.dt, params, inputs)
+        total = int(self.offsets[-1])
+        store = [np.empty(total) for _ in law.states]
+        one_sweep = not law.linear or len(law.states) * (len(law.states) + 1) * total * 8 <= ONE_SWEEP_BYTES
+        starts = truthlaw.carry_over(integ, first, plan.pause, temperature_index, self.spec.rig.ambient,
+                                     self.spec.rig.pause_cooling_rate, store=store if one_sweep else None,
+                                     offsets=self.offsets)
+        if not one_sweep:
+            integ.sweep(np.arange(plan.n), [s[None, :] for s in starts],
+                        store=[v[None, :] for v in store], offsets=self.offsets)
+        for name, values in zip(law.states, store):
+            if not np.all(np.isfinite(values)):
+                row = int(np.flatnonzero(~np.isfinite(values))[0])
+                app = int(np.searchsorted(self.offsets, row, side="right"))
+                raise UserError(f"law {law.name!r}: state {name!r} is not finite in application {app}",
+                                source=law.source)
+        return store
+
+    def _integrate_law(self):
+        from . import truthlaw
+
+        spec, law = self.spec, self.law
+        names = list(law.states)
+        fixed = {names.index(k): v for k, v in spec.initial.items()}
+        t_index = names.index(spec.temperature_state) if spec.temperature_state else None
+        if t_index is not None and t_index not in fixed:
+            fixed[t_index] = spec.rig.initial_temperature
+        integ = truthlaw.Integrator(law, self.plan.n_samples, self.plan.dt, self.params, self._inputs)
+        guess = [fixed.get(i, 1.0) for i in range(len(names))]
+        first = integ.steady_state(0, fixed, guess) if len(fixed) < len(names) else np.array(guess)
+        return self._integrate(law, self.params, first, t_index, self._inputs)
+
+    # ----------------------------------------------------------------- chunks
+
+    def chunk_bounds(self):
+        """(lo, hi) application ranges of about ROWS_PER_CHUNK loaded samples each."""
+        cum = self.offsets
+        lo = 0
+        while lo < self.plan.n:
+            hi = int(np.searchsorted(cum, cum[lo] + ROWS_PER_CHUNK, side="left"))
+            hi = min(max(hi, lo + 1), self.plan.n)
+            yield lo, hi
+            lo = hi
+
+    def _loaded(self, lo, hi):
+        """Noise-free truth and measured columns of the loaded samples of apps lo..hi-1."""
+        plan, spec = self.plan, self.spec
+        apps = np.arange(lo, hi)
+        L = plan.n_samples[apps]
+        r0, r1 = int(self.offsets[lo]), int(self.offsets[hi])
+        app_of = np.repeat(np.arange(hi - lo), L)
+        k = np.arange(r1 - r0) - np.repeat(self.offsets[lo:hi] - r0, L)
+        force_2d, speed_2d = profiles(plan, apps, np.arange(int(L.max())))
+        valid = np.arange(force_2d.shape[1])[None, :] < L[:, None]
+        force, speed = force_2d[valid], speed_2d[valid]
+        x = [s[r0:r1] for s in self.states]
+        u_cols = {"normal_force": force, "velocity": speed}
+        if self.disc is not None:
+            u_cols["temperature"] = self.disc[r0:r1]
+        u = [u_cols[spec.inputs[name]] for name in self.law.inputs]
+        p = [np.repeat(np.asarray(self.params[name])[apps], L) for name in self.law.params]
+        with np.errstate(all="ignore"):
+            mu_law = np.broadcast_to(np.asarray(self.law.coefficient(x, u, p), dtype=float), force.shape).copy()
+        if not np.all(np.isfinite(mu_law)):
+            bad = int(np.flatnonzero(~np.isfinite(mu_law))[0])
+            raise UserError(f"law {self.law.name!r}: the coefficient is not finite in application "
+                            f"{lo + int(app_of[bad]) + 1} (sample {int(k[bad])})", source=self.law.source)
+        power = np.abs(force * speed)
+        mean_power = np.add.reduceat(power, self.offsets[lo:hi] - r0) / L
+        patch = self._patch(apps, k, app_of, mean_power) if self.model_error else np.zeros_like(mu_law)
+        mu = mu_law * (1.0 + patch)
+        names = list(self.law.states)
+        temperature = self.disc[r0:r1] if self.disc is not None else x[names.index(spec.temperature_state)]
+        time = plan.t_start[apps][app_of] + k * plan.dt
+        truth = {"mu": mu, "mu_law": mu_law, "temperature": temperature, "normal_force": force,
+                 "velocity": speed, "patch": patch}
+        coefficient_state = str(self.law_coefficient_state())
+        for name, values in zip(names, x):
+            if name not in (spec.temperature_state, coefficient_state):
+                truth[f"state_{name}"] = values
+        measured = self._measure(time, truth, {name: x[names.index(name)] for name in spec.extra_columns})
+        return time, truth, measured, mean_power
+
+    def law_coefficient_state(self):
+        tree = self.spec.law.coefficient
+        return tree[1] if tree[0] == "name" and tree[1] in self.law.states else None
+
+    def _patch(self, apps, k, app_of, mean_power):
+        me = self.spec.model_error
+        frac = k / self.plan.n_samples[apps][app_of]
+        m0, m1 = self.memory[apps][app_of], self.memory[apps + 1][app_of]
+        amp = self.amplitude[apps] * (mean_power / me.patch_power) ** me.patch_power_exponent
+        t = k * self.plan.dt
+        cycle = amp[app_of] * np.sin(2.0 * np.pi * t / self.period[apps][app_of] + self.phase[apps][app_of])
+        return m0 + (m1 - m0) * frac + cycle
+
+    def _measure(self, time, truth, extra_states):
+        noise, rng = self.spec.noise, self.rng_noise
+        n = time.size
+        grid = np.linspace(0.0, self.total_time, self.plan.n + 1)
+        measured = {
+            "time": time,
+            "mu": truth["mu"] + np.interp(time, grid, self.mu_walk) + noise.mu * rng.standard_normal(n),
+            "temperature": truth["temperature"] + self.temperature_drift(time)
+            + noise.temperature * rng.standard_normal(n),
+            "normal_force": truth["normal_force"] * (1.0 + noise.normal_force * rng.standard_normal(n)),
+            "velocity": truth["velocity"] * (1.0 + noise.velocity * rng.standard_normal(n)),
+        }
+        for state, column in self.spec.extra_columns.items():
+            sigma = self.spec.extra_noise.get(column, 0.0)
+            measured[column] = extra_states[state] + sigma * rng.standard_normal(n)
+        return measured
+
+    def temperature_drift(self, time):
+        return self.spec.noise.temperature_drift * time / self.total_time
+
+    def chunk(self, lo, hi):
+        """Rows of applications lo..hi-1: (measured, truth, per-application, row offsets)."""
+        plan = self.plan
+        time, truth, measured, mean_power = self._loaded(lo, hi)
+        L = plan.n_samples[lo:hi]
+        if self.artefacts == "realistic":
+            measured, truth, offsets = _art.apply(self._art, lo, hi, measured, truth, L, plan.dt, self.rng_art,
+                                                  self.spec.noise.velocity, self.spec.noise.temperature,
+                                                  self.temperature_drift)
+        else:
+            offsets = np.concatenate([[0], np.cumsum(L)])
+            truth = {"time": time, "phase": np.full(time.size, _art.LOADED, dtype=np.int8), **truth,
+                     "dropout": np.zeros(time.size, dtype=np.int8), "spike": np.zeros(time.size, dtype=np.int8)}
+        apps = np.arange(lo, hi)
+        measured["application"] = np.repeat(apps + 1, np.diff(offsets)).astype(np.int64)
+        truth["application"] = measured["application"]
+        per_app = {name: np.asarray(values)[apps] for name, values in self.params.items()}
+        d_sel, s_sel = _art.in_range(self._art, lo, hi)
+        per_app.update({
+            "block": plan.block[apps], "block_name": plan.block_name_per_application()[apps],
+            "type": plan.type_names()[apps], "pressure_mpa": plan.pressure_mpa[apps],
+            "set_normal_force": plan.set_normal_force[apps], "set_velocity": plan.set_velocity[apps],
+            "final_velocity": plan.final_velocity[apps], "set_power": plan.set_power[apps],
+            "mean_power": mean_power, "duration_s": L * plan.dt, "pause_s": plan.pause[apps],
+            "t_start": plan.t_start[apps], "lead_in": self._art.lead_in[apps], "lead_out": self._art.lead_out[apps],
+            "force_offset": np.full(len(apps), self._art.force_offset),
+            "n_dropouts": np.bincount(self._art.dropout_app[d_sel] - lo, minlength=len(apps)),
+            "n_spikes": np.bincount(self._art.spike_app[s_sel] - lo, minlength=len(apps)),
+        })
+        return measured, truth, per_app, offsets
+
+    def metadata(self) -> dict:
+        plan = self.plan
+        return {
+            "generator": "modelgen.data.synth", "generator_version": GENERATOR_VERSION,
+            "n_applications": plan.n, "n_loaded_samples": int(self.offsets[-1]), "seed": self.seed,
+            "duration_s": float(plan.n_samples.mean() * plan.dt), "rate_hz": plan.rate, "time_scale": plan.scale,
+            "model_error": self.model_error, "artefacts": self.artefacts,
+            "law_states": list(self.law.states), "law_linear": bool(self.law.linear),
+            "temperature_from": self.spec.temperature_state or "disc thermal model",
+            "artefact_channels": list(_art.CHANNELS),
+            **self.spec.describe(),
+        }
+
+
+def _generator(n_applications, seed, duration, rate, model_error, artefacts, procedure, schedule, law, scatter):
+    spec = _spec(procedure, schedule, law, scatter)
+    return _Generator(spec, n_applications, seed, duration, rate, model_error, artefacts)
+
+
+def generate(n_applications=None, seed=0, duration=None, rate=100.0, model_error_on=True, *, procedure=None,
+             schedule=None, law=None, scatter=None, artefacts="none") -> Procedure:
+    """Generate a procedure in memory (arguments as :func:`synthesize`). Returns :class:`Procedure`."""
+    gen = _generator(n_applications, seed, duration, rate, model_error_on, artefacts, procedure, schedule, law,
+                     scatter)
+    parts = [gen.chunk(lo, hi) for lo, hi in gen.chunk_bounds()]
+    lengths = np.concatenate([np.diff(p[3]) for p in parts])
+    offsets = np.concatenate([[0], np.cumsum(lengths)])
+
+    def join(index):
+        return {name: Ragged(np.concatenate([p[index][name] for p in parts]), offsets) for name in parts[0][index]}
+
+    per_app = {name: np.concatenate([p[2][name] for p in parts]) for name in parts[0][2]}
+    return Procedure(gen.spec, gen.plan, dict(gen.params), per_app, join(0), join(1), gen.model_error,
+                     gen.artefacts, gen.metadata())
+
+
+# --------------------------------------------------------------------------- files
 
 
 def truth_path(path: Path) -> Path:
@@ -298,163 +505,267 @@ def truth_path(path: Path) -> Path:
     return path.with_name(path.name.rsplit(".", 1)[0] + ".truth.parquet")
 
 
-def _metadata(proc: Procedure, seed, duration, rate) -> dict:
-    return {
-        "generator": "modelgen.data.synth",
-        "generator_version": GENERATOR_VERSION,
-        "n_applications": int(proc.time.shape[0]),
-        "seed": seed,
-        "duration_s": duration,
-        "rate_hz": rate,
-        "model_error": proc.model_error,
-        "pin_area_m2": PIN_AREA,
-        "nominal_parameters": NOMINAL,
-        "parameter_scatter": SCATTER,
-    }
+def _suffix(path: Path) -> str:
+    suffix = path.suffix.lower()
+    if suffix not in (".parquet", ".pq", ".csv"):
+        raise UserError(f"unknown file type {path.suffix!r} (use .parquet, .pq or .csv)", source=str(path))
+    return suffix
 
 
-def _chunks(n_apps: int, n_samples: int, rows_per_group: int = 1 << 18):
-    step = max(1, rows_per_group // max(n_samples, 1))
-    for lo in range(0, n_apps, step):
-        yield slice(lo, min(lo + step, n_apps))
+def check_output(path) -> Path:
+    """Refuse an output path that cannot become a regular file, before any work."""
+    from ..report import atomic
+
+    path = Path(path)
+    atomic.check_target(path)
+    _suffix(path)
+    atomic.check_target(truth_path(path))
+    return path
 
 
-def _write_measured(proc: Procedure, path: Path, meta: dict, suffix: str) -> None:
+def _table(columns: dict, names, types, metadata):
     import pyarrow as pa
 
-    n_apps, n_samples = proc.time.shape
-    schema = pa.schema([(c, pa.int64() if c == "application" else pa.float64()) for c in COLUMNS],
-                       metadata={"modelgen": json.dumps(meta)})
+    arrays = []
+    for name in names:
+        values = columns[name]
+        if isinstance(values, pa.Array):
+            arrays.append(values)
+            continue
+        typ = types.get(name)
+        arrays.append(pa.array(np.ascontiguousarray(values), type=typ))
+    fields = [pa.field(n, a.type) for n, a in zip(names, arrays)]
+    return pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=metadata))
 
-    def table(sl):
-        cols = [np.ascontiguousarray(proc.measured[c][sl]).ravel() for c in COLUMNS]
-        return pa.Table.from_arrays([pa.array(a) for a in cols], schema=schema)
 
-    if suffix in (".parquet", ".pq"):
+def _first_rows(values: np.ndarray, offsets: np.ndarray, validity):
+    """A per-application column: its value on the first row of each application, null elsewhere.
+
+    ``validity``: the shared Arrow validity bitmap of those rows. Nulls cost Parquet a run
+    length, so the column is as cheap as the per-application table it holds.
+    """
+    import pyarrow as pa
+
+    n_rows, first = int(offsets[-1]), offsets[:-1]
+    null_count = n_rows - len(first)
+    if values.dtype == object:
+        labels, codes = np.unique(values.astype(str), return_inverse=True)
+        indices = np.zeros(n_rows, dtype=np.int32)
+        indices[first] = codes
+        index_array = pa.Array.from_buffers(pa.int32(), n_rows, [validity, pa.py_buffer(indices)], null_count)
+        return pa.DictionaryArray.from_arrays(index_array, pa.array(labels))
+    dtype = np.int64 if values.dtype.kind in "iub" else np.float64
+    full = np.zeros(n_rows, dtype=dtype)
+    full[first] = values
+    typ = pa.int64() if dtype == np.int64 else pa.float64()
+    return pa.Array.from_buffers(typ, n_rows, [validity, pa.py_buffer(full)], null_count)
+
+
+class _Writers:
+    """Measurement and truth writers on temporary files; rows appended chunk by chunk."""
+
+    def __init__(self, handles, suffix: str, metadata: dict):
+        self.handles, self.suffix = handles, suffix
+        self.meta = {"modelgen": json.dumps(metadata)}
+        self.measured = self.truth = None
+
+    def write(self, measured, truth, per_app, offsets):
+        import pyarrow as pa
+        import pyarrow.csv as pcsv
         import pyarrow.parquet as pq
 
-        # dictionary encoding only where values repeat: 5x faster, smaller
-        with pq.ParquetWriter(path, schema, use_dictionary=["application"]) as writer:
-            for sl in _chunks(n_apps, n_samples):
-                writer.write_table(table(sl))
-    elif suffix == ".csv":
-        import pyarrow.csv as pcsv
+        names = list(COLUMNS) + [c for c in measured if c not in COLUMNS]
+        m = _table(measured, names, {"application": pa.int64()}, self.meta)
+        rows = dict(truth)
+        valid = np.zeros(int(offsets[-1]), dtype=bool)
+        valid[offsets[:-1]] = True
+        validity = pa.py_buffer(np.packbits(valid, bitorder="little"))
+        for name, values in per_app.items():
+            rows[name] = _first_rows(np.asarray(values), offsets, validity)
+        truth_names = (["time", "application", "phase", *TRUTH_SIGNALS]
+                       + sorted(c for c in truth if c.startswith("state_")) + ["dropout", "spike", *per_app])
+        types = {"application": pa.int64(), "phase": pa.int8(), "dropout": pa.int8(), "spike": pa.int8(),
+                 "block": pa.int64(), "lead_in": pa.int64(), "lead_out": pa.int64(), "n_dropouts": pa.int64(),
+                 "n_spikes": pa.int64()}
+        t = _table(rows, truth_names, types, self.meta)
+        if self.measured is None:
+            if self.suffix == ".csv":
+                self.measured = pcsv.CSVWriter(self.handles[0], m.schema)
+            else:
+                self.measured = pq.ParquetWriter(self.handles[0], m.schema, use_dictionary=["application"])
+            self.truth = pq.ParquetWriter(self.handles[1], t.schema,
+                                          use_dictionary=["application", "phase", "dropout", "spike", "block_name",
+                                                          "type"])
+        self.measured.write_table(m)
+        self.truth.write_table(t)
 
-        with pcsv.CSVWriter(path, schema) as writer:
-            for sl in _chunks(n_apps, n_samples):
-                writer.write_table(table(sl))
-    else:
-        raise UserError(f"unknown file type {suffix!r} (use .parquet, .pq or .csv)", source=str(path))
-
-
-def _write_truth(proc: Procedure, path: Path, meta: dict) -> None:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    n_apps, n_samples = proc.time.shape
-    signal_cols = ("mu", "mu_law", "temperature", "normal_force", "velocity", "patch")
-    per_app = dict(proc.params)
-    per_app.update({
-        "pressure_mpa": proc.schedule.pressure_mpa,
-        "set_normal_force": proc.schedule.normal_force,
-        "set_velocity": proc.schedule.velocity,
-        "set_power": proc.schedule.power,
-        "block": proc.schedule.block.astype(np.int64),
-        "mean_power": np.abs(proc.truth["normal_force"] * proc.truth["velocity"]).mean(axis=1),
-    })
-    names = ["time", "application", *signal_cols, *per_app]
-    types = {"application": pa.int64(), "block": pa.int64()}
-    schema = pa.schema([(n, types.get(n, pa.float64())) for n in names],
-                       metadata={"modelgen": json.dumps(meta)})
-    with pq.ParquetWriter(path, schema, use_dictionary=["application", *per_app]) as writer:
-        for sl in _chunks(n_apps, n_samples):
-            cols = [proc.time[sl].ravel(), proc.measured["application"][sl].ravel()]
-            cols += [proc.truth[c][sl].ravel() for c in signal_cols]
-            cols += [np.repeat(per_app[n][sl], n_samples) for n in per_app]
-            writer.write_table(pa.Table.from_arrays([pa.array(a) for a in cols], schema=schema))
+    def close(self):
+        for writer in (self.measured, self.truth):
+            if writer is not None:
+                writer.close()
 
 
-def synthesize(path, n_applications: int = 461, seed: int = 0, duration: float = 50.0,
-               rate: float = 100.0, model_error: bool = True) -> Path:
-    """Write a synthetic procedure to ``path`` (Parquet or CSV by suffix).
+def synthesize(path, n_applications: int | None = None, seed: int = 0, duration: float | None = None,
+               rate: float = 100.0, model_error: bool = True, *, procedure=None, schedule=None, law=None,
+               scatter: float | None = None, artefacts: str = "none", report: dict | None = None) -> Path:
+    """Write a synthetic procedure to ``path`` (Parquet or CSV by suffix); returns the truth path.
 
-    Beside it, ``<stem>.truth.parquet`` holds the ground truth: one row per sample with
-    the noise-free signals (``mu`` incl. the patch process, ``mu_law`` from the law
-    alone, ``temperature``, ``normal_force``, ``velocity``, ``patch`` = relative
-    modulation) and, repeated on every row of an application, its true parameters
-    (tribometer units) and set values. Returns the ground-truth path. Both files are
-    written to temporary names and moved into place, never left half-written.
-    Deterministic for a seed; the same seed with ``model_error=False`` keeps the same
-    parameters and noise, only without the patch process.
+    ``procedure``: a shipped procedure name, a procedure file or a :class:`ProcedureSpec`
+    (default: the AK-Master-type procedure with the Ostermeyer law); ``schedule`` replaces
+    its schedule (a shipped name or file); ``law`` a law file as the truth instead (its
+    defaults are the nominal tribometer-unit parameters, ``scatter`` the σ of ln of every
+    parameter). ``n_applications`` (default: the schedule's) scales the blocks;
+    ``duration`` (s, default the schedule's) is the mean loaded duration of an application;
+    ``rate`` Hz. ``model_error=False`` leaves out the patch process; ``artefacts``
+    ``"none"`` or ``"realistic"`` (rig artefacts, see :mod:`.artefacts`). ``report``: a
+    dict that receives the file's metadata and its row count.
+
+    Beside the file, ``<stem>.truth.parquet`` holds one row per row of the measurement
+    file with the noise-free signals, the phase and artefact masks, and, repeated per
+    application, its true parameters and set values. Both are written to temporary
+    files and moved into place, the truth first; an interrupted call leaves neither a
+    half-written file nor a temporary one. Deterministic for a seed.
     """
-    path = Path(path)
-    if path.suffix.lower() not in (".parquet", ".pq", ".csv"):
-        raise UserError(f"unknown file type {path.suffix!r} (use .parquet, .pq or .csv)",
-                        source=str(path))
-    proc = generate(n_applications, seed, duration, rate, model_error)
-    meta = _metadata(proc, seed, duration, rate)
+    from ..report import atomic
+
+    path = check_output(path)
+    gen = _generator(n_applications, seed, duration, rate, model_error, artefacts, procedure, schedule, law,
+                     scatter)
     truth = truth_path(path)
-    tag = f".tmp-{os.getpid()}"
-    tmp, tmp_truth = path.with_name(path.name + tag), truth.with_name(truth.name + tag)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        _write_measured(proc, tmp, meta, path.suffix.lower())
-        _write_truth(proc, tmp_truth, meta)
-        os.replace(tmp_truth, truth)   # truth first: a measured file implies its truth
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise UserError(f"cannot write: {exc.strerror or exc}", source=str(path)) from None
-    finally:
-        for leftover in (tmp, tmp_truth):
-            if leftover.exists():
-                leftover.unlink()
+    with atomic.replacing(truth, path) as (truth_file, measured_file):
+        writers = _Writers((measured_file.path, truth_file.path), path.suffix.lower(), gen.metadata())
+        rows = 0
+        try:
+            for lo, hi in gen.chunk_bounds():
+                part = gen.chunk(lo, hi)
+                rows += int(part[3][-1])
+                writers.write(*part)
+        finally:
+            writers.close()
+    if report is not None:
+        report.update(gen.metadata(), n_rows=rows)
     return truth
+
+
+# --------------------------------------------------------------------------- reading the truth
+
+
+def _truth_file(path) -> Path:
+    path = Path(path)
+    return path if path.name.endswith(".truth.parquet") else truth_path(path)
+
+
+def _per_sample(name: str) -> bool:
+    return name in ("time", "phase", "dropout", "spike", *TRUTH_SIGNALS) or name.startswith("state_")
 
 
 def read_truth(path) -> dict:
     """Per-application ground truth of a synthetic procedure.
 
-    path: the truth file, or the measurement file beside it.
-    Returns {"application": (n,) int, <parameter or set value>: (n,) float, "metadata": dict}.
+    path: the truth file, or the measurement file beside it. Returns
+    {"application": (n,) int, <parameter or set value>: (n,), "metadata": dict}; text
+    columns (``block_name``, ``type``) as object arrays. Reads one row group at a time.
     """
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
-    path = Path(path)
-    if not path.name.endswith(".truth.parquet"):
-        path = truth_path(path)
-    pf = pq.ParquetFile(path)
-    skip = {"time", "mu", "mu_law", "temperature", "normal_force", "velocity", "patch"}
-    names = [n for n in pf.schema_arrow.names if n not in skip]
-    table = pf.read(columns=names)
-    app = table.column("application").to_numpy()
-    first = np.flatnonzero(np.r_[True, app[1:] != app[:-1]])
-    out = {n: table.column(n).to_numpy()[first] for n in names}
+    source = _truth_file(path)
+    try:
+        pf = pq.ParquetFile(source)
+        names = [n for n in pf.schema_arrow.names if not _per_sample(n)]
+    except (OSError, pa.ArrowException) as exc:
+        raise UserError(f"not a readable ground-truth file ({str(exc).splitlines()[0]})",
+                        source=str(source)) from None
+    parts: dict[str, list] = {n: [] for n in names}
+    last = None
+    for group in range(pf.num_row_groups):
+        table = pf.read_row_group(group, columns=names)
+        app = table.column("application").to_numpy()
+        first = np.flatnonzero(np.r_[app[:1] != last, app[1:] != app[:-1]])
+        if app.size:
+            last = app[-1]
+        for n in names:
+            column = table.column(n).take(pa.array(first))
+            if pa.types.is_dictionary(column.type):
+                column = column.cast(column.type.value_type)
+            parts[n].append(column.to_numpy(zero_copy_only=False))
+    out = {n: np.concatenate(v) if v else np.zeros(0) for n, v in parts.items()}
     out["metadata"] = json.loads(pf.schema_arrow.metadata[b"modelgen"])
     return out
 
 
-DEFAULT_ARGS = {"n_applications": 461, "seed": 0, "duration": 50.0, "rate": 100.0,
-                "model_error": True}
+def read_artefacts(path) -> dict:
+    """Every artefact of a synthetic procedure, from its truth file.
+
+    Returns {"force_offset": N, "lead_in", "lead_out": (n,) samples per application,
+    "dropouts": {"application", "channel", "start", "length"},
+    "spikes": {"application", "channel", "start"}}; ``start`` counts the rows of the
+    application from 0 (its lead-in rows first), channels are names of
+    :data:`modelgen.data.artefacts.CHANNELS`.
+    """
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(_truth_file(path), columns=["application", "dropout", "spike"])
+    app = table.column("application").to_numpy()
+    per_app = read_truth(path)
+    first_row = np.flatnonzero(np.r_[True, app[1:] != app[:-1]])
+    out = {"force_offset": float(per_app["force_offset"][0]) if len(app) else 0.0,
+           "lead_in": per_app["lead_in"], "lead_out": per_app["lead_out"]}
+    app_index = np.searchsorted(per_app["application"], app)
+    for kind in ("dropout", "spike"):
+        mask = table.column(kind).to_numpy()
+        runs = {"application": [], "channel": [], "start": [], "length": []}
+        for bit, channel in enumerate(_art.CHANNELS):
+            hit = ((mask >> bit) & 1).astype(np.int8)
+            edges = np.diff(np.r_[0, hit, 0])
+            # a run never crosses applications: split at application starts
+            starts = np.flatnonzero(edges == 1)
+            ends = np.flatnonzero(edges == -1)
+            for s, e in zip(starts, ends):
+                cuts = [s, *[r for r in first_row if s < r < e], e]
+                for a, b in zip(cuts[:-1], cuts[1:]):
+                    runs["application"].append(int(app[a]))
+                    runs["channel"].append(channel)
+                    runs["start"].append(int(a - first_row[app_index[a]]))
+                    runs["length"].append(int(b - a))
+        if kind == "spike":
+            runs.pop("length")
+        out[f"{kind}s"] = {k: np.asarray(v, dtype=object if k == "channel" else np.int64)
+                           for k, v in runs.items()}
+    return out
+
+
+# --------------------------------------------------------------------------- the default
+
+
+#: arguments of the built-in procedure; artefacts stay "none" until the reader takes them
+DEFAULT_ARGS = {"n_applications": None, "seed": 0, "duration": None, "rate": 100.0, "model_error": True,
+                "procedure": None, "artefacts": "none"}
 
 
 def default_procedure() -> Path:
-    """The built-in synthetic procedure (461 applications, seed 0), generated once.
+    """The built-in synthetic procedure (the default procedure file, seed 0), generated once.
 
-    Lives in ``paths.cache_dir()/data/``, named by a hash of the generator's own source
-    code and arguments, so an edited generator never serves a stale procedure. :func:`synthesize` writes to temporary names and moves the files into
-    place (the ground truth first), so a concurrent or interrupted run never sees a
-    half-written file.
+    Lives in ``paths.cache_dir()/data/``, named by a hash of the generator's sources,
+    the procedure, schedule and law files it reads, and the arguments, so an edited
+    generator or procedure never serves a stale file. :func:`synthesize` writes through
+    temporary files and moves them into place (the ground truth first), so a concurrent
+    or interrupted run never sees a half-written file.
     """
     import hashlib
 
     from .. import paths
 
-    source = Path(__file__).read_bytes()
-    key = hashlib.sha256(json.dumps({"version": GENERATOR_VERSION, **DEFAULT_ARGS},
-                                    sort_keys=True).encode() + source).hexdigest()[:16]
+    spec = load_procedure(DEFAULT_ARGS["procedure"])
+    digest = hashlib.sha256(json.dumps({"version": GENERATOR_VERSION, **DEFAULT_ARGS}, sort_keys=True).encode())
+    here, package = Path(__file__).parent, Path(__file__).parent.parent
+    sources = [here / f"{name}.py" for name in ("synth", "procfile", "schedule", "truthlaw", "artefacts")]
+    sources += [package / f"{name}.py" for name in ("symbolic", "expressions", "spec")]
+    for source in [*sources, spec.path, spec.schedule.path, spec.law.path]:
+        digest.update(Path(source).read_bytes())
     folder = paths.cache_dir() / "data"
     folder.mkdir(parents=True, exist_ok=True)
-    final = folder / f"synthetic-{key}.parquet"
+    final = folder / f"synthetic-{digest.hexdigest()[:16]}.parquet"
     if not (final.is_file() and truth_path(final).is_file()):
         synthesize(final, **DEFAULT_ARGS)
     return final
