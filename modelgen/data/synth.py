@@ -269,14 +269,14 @@ class _Generator:
 
         self.law = truthlaw.compiled(spec.law)
         self.disc = None
-        if spec.temperature_state is None:
-            rig = spec.rig
-            thermal = truthlaw.thermal_model(rig.ambient, rig.thermal_rise, rig.thermal_time_constant)
-            self.disc = self._integrate(thermal, {}, [rig.initial_temperature], 0,
-                                        lambda apps, k: list(profiles(plan, apps, k)))[0]
-        self.states = []
-        if self.law.states:
-            self.states = self._integrate_law()
+        # non-finite values are checked where they matter (one line naming law and application)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            if spec.temperature_state is None:
+                rig = spec.rig
+                thermal = truthlaw.thermal_model(rig.ambient, rig.thermal_rise, rig.thermal_time_constant)
+                self.disc = self._integrate(thermal, {}, [rig.initial_temperature], 0,
+                                            lambda apps, k: list(profiles(plan, apps, k)))[0]
+            self.states = self._integrate_law() if self.law.states else []
 
     def _check_pauses(self, settings) -> None:
         need = settings.lead_in_max + settings.lead_out_max
