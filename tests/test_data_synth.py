@@ -367,6 +367,7 @@ def test_cli_options_checked_before_work(tmp_path, capsys, args, fragment):
     ("/dev/null", "not a regular file"),
     ("/proc/x.parquet", "cannot write here"),
     ("{tmp}/x.txt", "unknown file type '.txt'"),
+    ("{tmp}/" + "x" * 240 + ".parquet", "file name too long"),
 ])
 def test_cli_refuses_unusable_outputs(tmp_path, capsys, target, fragment):
     assert main(["data", "synth", "--out", target.format(tmp=tmp_path), "--applications", "2"]) == 2
@@ -490,3 +491,38 @@ def test_nominal_stability_probability_both_models(default):
     s = scale_factor(r_ref, p_ref)
     p_oster = np.mean(model.evaluator("numpy").max_real(to_model_units(default.params, s)) < 0)
     assert 0.2 < p_coulomb < 0.8 and 0.2 < p_oster < 0.8  # measured 0.40 and 0.43
+
+
+def test_a_measured_wear_state_becomes_a_column(tmp_path):
+    """A law state mapped to a column of its own: written with its noise; a state without a
+    steady state (wear integrates the friction power) starts from [initial]."""
+    (tmp_path / "wear.toml").write_text('''[law]
+name = "wear"
+inputs = ["F_n", "v_r"]
+coefficient = "mu_0 - c*w"
+[parameters]
+mu_0 = { default = 0.45, unit = "-", description = "" }
+c = { default = 1.0, unit = "1/um", description = "" }
+k = { default = 1e-6, unit = "um/J", description = "" }
+[states.w]
+rate = "k*abs(F_n*v_r)"
+[measured]
+F_n = "normal_force"
+v_r = "velocity"
+w = "wear_depth"
+''')
+    proc = tmp_path / "wear_proc.toml"
+    proc.write_text('[procedure]\nlaw = "wear.toml"\nschedule = "drags"\n[parameters]\nmu_0 = 0.45\nc = 1.0\n'
+                    'k = 1e-6\n[extra_noise]\nwear_depth = 1e-4\n')
+    with pytest.raises(UserError, match=r"no steady state of w .*\[initial\]"):
+        synth.generate(4, duration=5.0, procedure=proc)
+    proc.write_text(proc.read_text() + "[initial]\nw = 0.0\n")
+    out = tmp_path / "w.parquet"
+    synthesize(out, 4, duration=5.0, procedure=proc)
+    table = pq.read_table(out)
+    assert "wear_depth" in table.column_names
+    wear = table.column("wear_depth").to_numpy()
+    truth = pq.read_table(synth.truth_path(out), columns=["state_w", "mu_law"]).to_pydict()
+    assert 0 < truth["state_w"][-1] < 1 and np.all(np.diff(truth["state_w"]) >= 0)   # carried over, growing
+    assert 0.5e-4 < np.std(wear - np.array(truth["state_w"])) < 2e-4
+    np.testing.assert_allclose(truth["mu_law"], 0.45 - np.array(truth["state_w"]), rtol=1e-12)

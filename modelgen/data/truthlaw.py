@@ -267,7 +267,7 @@ def phi_step(J, f, h):
         if f[0] is None:
             return [None]
         x = np.asarray((0.0 if J[0][0] is None else J[0][0]) * h, dtype=float)
-        phi = 1.0 + x * (0.5 + x / 6.0)                 # series where |x| is small
+        phi = np.array(1.0 + x * (0.5 + x / 6.0))       # series where |x| is small
         np.divide(np.expm1(x), x, out=phi, where=np.abs(x) >= 1e-5)
         return [f[0] * h * phi]
     shape = np.broadcast_shapes(*[np.shape(e) for e in f if e is not None], *[np.shape(e) for row in J for e in row

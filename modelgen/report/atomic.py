@@ -193,6 +193,10 @@ def check_target(path: str | os.PathLike) -> None:
         raise UserError("is not a regular file (a device, FIFO or socket); choose a file name", source=str(path))
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
+        limit = os.pathconf(path.parent, "PC_NAME_MAX") if hasattr(os, "pathconf") else 255
+        if len(_named_temp(path).name.encode()) > limit:
+            raise UserError(f"file name too long for a temporary name beside it ({limit} bytes at most)",
+                            source=str(path))
         probe = _Staged(path)
         probe.discard()
     except OSError as exc:
