@@ -293,6 +293,7 @@ BAD = [
     ("final_fraction = 0.2", "final_fraction = 1.5", "block[0].final_fraction"),
     ("pressure = 1.0", "pressure = -1.0", "block[0].pressure[0]"),
     ("duration = 10.0", 'duration = "long"', "block[0].duration"),
+    ("duration = 10.0", 'duration = 10.0\norder = "random"', "block[0].order"),
     ("stribeck.toml", "missing.toml", "procedure.law"),
     ("[procedure]", '[procedure]\nschedule = "drags"', "either a schedule or [[block]] tables"),
     ("[parameters]", "[noise]\nmu = -1.0\n\n[parameters]", "noise.mu"),

@@ -170,7 +170,10 @@ class Block:
 
     ``pressure`` MPa, ``speed`` m/s or ``power`` W (levels), ``duration`` s (relative
     length of one application), ``pause`` s after each application, ``transition`` s
-    between levels, ``final_fraction`` the end speed of a stop as a fraction of its start.
+    between levels, ``final_fraction`` the end speed of a stop as a fraction of its start,
+    ``order``: the speed/power levels in consecutive groups of applications (``groups``,
+    the pressures cycling inside a group) or changing from one application to the next
+    (``cycle``, the pressures cycling once per round of levels).
     """
 
     name: str
@@ -183,6 +186,7 @@ class Block:
     power: tuple[float, ...] | None = None
     final_fraction: float | None = None
     transition: float = 1.0
+    order: str = "groups"
 
 
 @dataclass(frozen=True)
@@ -197,7 +201,9 @@ class Schedule:
 
 
 _BLOCK_KEYS = {"name", "type", "count", "duration", "pause", "pressure", "speed", "power", "final_fraction",
-               "transition", "description"}
+               "transition", "order", "description"}
+#: how the speed or power levels of a block follow each other over its applications
+ORDERS = ("groups", "cycle")
 
 
 def _positive_levels(file: _File, value, where: str) -> tuple[float, ...]:
@@ -226,6 +232,19 @@ def _positive_levels(file: _File, value, where: str) -> tuple[float, ...]:
     return tuple(out)
 
 
+def _bounded(file: _File, entry: dict, where: str, key: str, lo: float, hi: float, default=None,
+             open_lo: bool = False) -> float:
+    """A number of a block in [lo, hi] (or (lo, hi]); ``default`` when absent (None: required)."""
+    if key not in entry:
+        if default is None:
+            raise file.fail(f"{where}.{key}", "missing")
+        return default
+    number = file.number(entry[key], f"{where}.{key}")
+    if not (lo < number if open_lo else lo <= number) or number > hi:
+        raise file.fail(f"{where}.{key}", f"{number:g} is outside {'(' if open_lo else '['}{lo:g}, {hi:g}]")
+    return number
+
+
 def _block(file: _File, entry, index: int) -> Block:
     where = f"block[{index}]"
     if not isinstance(entry, dict):
@@ -238,32 +257,24 @@ def _block(file: _File, entry, index: int) -> Block:
     count = entry.get("count")
     if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= MAX_APPLICATIONS:
         raise file.fail(f"{where}.count", f"expected an integer in [1, {MAX_APPLICATIONS}], got {count!r}")
-
-    def bounded(key, lo, hi, default=None, open_lo=False):
-        if key not in entry:
-            if default is None:
-                raise file.fail(f"{where}.{key}", "missing")
-            return default
-        number = file.number(entry[key], f"{where}.{key}")
-        if not (lo < number if open_lo else lo <= number) or number > hi:
-            raise file.fail(f"{where}.{key}", f"{number:g} is outside {'(' if open_lo else '['}{lo:g}, {hi:g}]")
-        return number
-
-    duration = bounded("duration", 0.0, 86400.0, open_lo=True)
-    pause = bounded("pause", 0.0, 1e6)
-    transition = bounded("transition", 0.0, 3600.0, default=1.0)
+    duration = _bounded(file, entry, where, "duration", 0.0, 86400.0, open_lo=True)
+    pause = _bounded(file, entry, where, "pause", 0.0, 1e6)
+    transition = _bounded(file, entry, where, "transition", 0.0, 3600.0, default=1.0)
     if "pressure" not in entry:
         raise file.fail(f"{where}.pressure", "missing (set pressure in MPa, or a list)")
     pressure = _positive_levels(file, entry["pressure"], f"{where}.pressure")
     speed, power = _speed_levels(file, entry, where, kind)
     final = None
-    if kind == "stop":
+    if kind == "stop" or "final_fraction" in entry:
+        if kind != "stop":
+            raise file.fail(f"{where}.final_fraction", f"only stop blocks have a final speed (type is {kind!r})")
         if "final_fraction" not in entry:
             raise file.fail(f"{where}.final_fraction", "missing (end speed of a stop as a fraction of its start)")
-        final = bounded("final_fraction", 0.0, 1.0, open_lo=True)
-    elif "final_fraction" in entry:
-        raise file.fail(f"{where}.final_fraction", f"only stop blocks have a final speed (type is {kind!r})")
-    return Block(name, kind, count, duration, pause, pressure, speed, power, final, transition)
+        final = _bounded(file, entry, where, "final_fraction", 0.0, 1.0, open_lo=True)
+    order = file.text(entry, "order", where, required=False, default="groups")
+    if order not in ORDERS:
+        raise file.fail(f"{where}.order", f"unknown order {order!r} (known: {', '.join(ORDERS)})")
+    return Block(name, kind, count, duration, pause, pressure, speed, power, final, transition, order)
 
 
 def _speed_levels(file: _File, entry: dict, where: str, kind: str):

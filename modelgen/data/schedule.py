@@ -113,8 +113,14 @@ def block_counts(schedule: Schedule, n_applications: int) -> list[int]:
     return out.tolist()
 
 
-def _level_index(j: int, count: int, n_levels: int) -> tuple[int, int]:
-    """(level, position inside the level) of application j of a block (consecutive groups)."""
+def _level_index(j: int, count: int, n_levels: int, order: str = "groups") -> tuple[int, int]:
+    """(level, pressure position) of application j of a block.
+
+    ``groups``: consecutive groups of applications per level, the position counting inside
+    the group; ``cycle``: the level changes every application, the position every round.
+    """
+    if order == "cycle":
+        return j % n_levels, j // n_levels
     level = (j * n_levels) // count
     start = -(-level * count // n_levels)
     return level, j - start
@@ -133,7 +139,7 @@ def make_plan(schedule: Schedule, rig: Rig, n_applications: int, duration: float
         kind = BLOCK_TYPES.index(block.type)
         n_lev = len(block.speed or block.power) if kind != VELOCITY_STEPS else 1
         for j in range(count):
-            level, pos = _level_index(j, count, n_lev)
+            level, pos = _level_index(j, count, n_lev, block.order)
             if kind == PRESSURE_STEPS:
                 pressures = block.pressure
             else:
