@@ -338,19 +338,7 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
     solution as ordered steps ``(unknown, expr in params and earlier unknowns)``.
     """
     notes: list[str] = []
-    order: list[tuple] = []  # (unknown, expression in unknowns still remaining)
-    remaining = list(unknowns)
-    pending = [sp.numer(sp.together(e)) for e in equations]
-    pending = [e for e in pending if e != 0]
-    while True:
-        pick = _linear_pick(pending, remaining, avoid)
-        if pick is None:
-            break
-        index, unknown, value = pick
-        order.append((unknown, value))
-        remaining.remove(unknown)
-        pending = [sp.numer(sp.together(e.subs(unknown, value))) for k, e in enumerate(pending) if k != index]
-        pending = [e for e in pending if _tidy(e) != 0]
+    order, remaining, pending = _eliminate_linear(equations, unknowns, avoid)
     roots: list = [None]
     if not remaining and not pending:
         notes.append("every unknown follows by eliminating linear equations: the steady state is unique")
@@ -389,6 +377,28 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
         u = roots[index][0]
         polynomial = (to_eq[u], [_tidy(c.subs(to_eq)) for c in sp.Poly(owners[index], u).all_coeffs()])
     return chosen, chains[index], notes, extra, polynomial
+
+
+def _eliminate_linear(equations, unknowns, avoid):
+    """Eliminate unknowns that appear linearly, one equation at a time.
+
+    Returns ``(order, remaining, pending)``: ``order`` the eliminated ``(unknown, expression
+    in the unknowns still remaining)`` in elimination order, the unknowns left and the
+    equations left (numerators, none identically zero).
+    """
+    order: list[tuple] = []
+    remaining = list(unknowns)
+    pending = [sp.numer(sp.together(e)) for e in equations]
+    pending = [e for e in pending if e != 0]
+    while True:
+        pick = _linear_pick(pending, remaining, avoid)
+        if pick is None:
+            return order, remaining, pending
+        index, unknown, value = pick
+        order.append((unknown, value))
+        remaining.remove(unknown)
+        pending = [sp.numer(sp.together(e.subs(unknown, value))) for k, e in enumerate(pending) if k != index]
+        pending = [e for e in pending if _tidy(e) != 0]
 
 
 def _linear_pick(pending, remaining, avoid):
