@@ -117,18 +117,15 @@ def load_model(name_or_path) -> Model:
 
 def cache_path(spec: ModelSpec) -> Path:
     """Where the derivation of ``spec`` is cached."""
-    import hashlib
-
     import sympy
 
+    from . import staleness
     from .symbolic import derive as symbolic
     from .symbolic import expressions
     from .symbolic import spec as spec_module
 
-    code = hashlib.sha256()
-    for module in (symbolic, expressions, spec_module):
-        code.update(Path(module.__file__).read_bytes())
-    key = (f"{spec.name}-{spec.hash[:16]}-v{symbolic.SYMBOLIC_VERSION}-{code.hexdigest()[:12]}"
+    code = staleness.inputs_hash((Path(m.__file__).name, Path(m.__file__)) for m in (symbolic, expressions, spec_module))
+    key = (f"{spec.name}-{spec.hash[:16]}-v{symbolic.SYMBOLIC_VERSION}-{code[:12]}"
            f"-sympy{sympy.__version__}.pickle")
     return paths.cache_dir() / "symbolic" / key
 

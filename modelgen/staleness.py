@@ -20,13 +20,14 @@ _HASH = re.compile(r"inputs sha256: ([0-9a-f]{64})")
 HEAD_CHARS = 600
 
 
-def inputs_hash(parts: Iterable[tuple[str, Path]]) -> str:
+def inputs_hash(parts: Iterable[tuple[str, Path]], extra: bytes = b"") -> str:
     """sha256 (hex) over labelled files, in the given order.
 
     ``parts``: ``(label, path)`` pairs; each contributes its label, its length and its
-    bytes, so renaming, reordering or editing any input changes the hash.
+    bytes, so renaming, reordering or editing any input changes the hash. ``extra``: bytes
+    hashed first (e.g. the arguments a cached product was made with).
     """
-    digest = hashlib.sha256()
+    digest = hashlib.sha256(extra)
     for label, path in parts:
         data = Path(path).read_bytes()
         digest.update(label.encode() + b"\0" + str(len(data)).encode() + b"\0" + data)

@@ -36,7 +36,7 @@ class FEModel:
 
     @property
     def law(self):
-        """The friction law (:class:`~modelgen.symbolic.FrictionLaw`)."""
+        """The friction law (:class:`~modelgen.symbolic.derive.FrictionLaw`)."""
         return self.system.law.symbolic
 
     def evaluator(self, backend: str = "auto", options=None):
