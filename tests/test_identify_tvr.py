@@ -5,7 +5,7 @@ import pytest
 
 import modelgen
 from modelgen.errors import UserError
-from modelgen.identify.tvr import differentiate, smooth
+from modelgen.identify.tvr import differentiate, smooth, smooth_quadratic
 
 
 def _rel_rmse(w, ref):
@@ -99,3 +99,90 @@ def test_public_entry_point_and_errors():
         differentiate(np.ones(10), 0.0, 1.0)
     with pytest.raises(UserError):
         differentiate(np.ones(10), 0.01, -1.0)
+
+
+# --- fidelity weights: missing samples ------------------------------------------------
+
+def _ramp_signal(n=2000, dt=0.01, seed=4):
+    t = np.arange(n) * dt
+    clean = 0.4 + 0.03 * np.exp(-t / 3.0) + 0.01 * np.sin(2 * np.pi * 0.1 * t)
+    return t, clean, clean + 0.0025 * np.random.default_rng(seed).standard_normal(n)
+
+
+def test_all_weights_one_is_the_unweighted_problem_exactly():
+    _, _, f = _ramp_signal()
+    u0, w0, i0 = smooth(f, 0.01, 3e-3, return_info=True)
+    u1, w1, i1 = smooth(f, 0.01, 3e-3, return_info=True, weights=np.ones_like(f))
+    assert np.array_equal(u0, u1) and np.array_equal(w0, w1) and i0 == i1
+    assert np.array_equal(smooth_quadratic(f, 0.01, 0.1), smooth_quadratic(f, 0.01, 0.1, weights=np.ones_like(f)))
+
+
+def test_zero_weight_samples_are_interpolated_not_fitted():
+    """A 20-sample dropout (NaN) is bridged by the regulariser: the result matches the
+    full-data fit to the noise level and ignores whatever value the hole holds."""
+    t, clean, f = _ramp_signal()
+    weights = np.ones_like(f)
+    weights[800:820] = 0.0
+    holes = f.copy()
+    holes[800:820] = np.nan
+    u_full, w_full = smooth(f, 0.01, 3e-3)
+    u_gap, w_gap = smooth(holes, 0.01, 3e-3, weights=weights)
+    garbage = f.copy()
+    garbage[800:820] = 1e6       # any value where the weight is zero: same answer
+    u_garbage, _ = smooth(garbage, 0.01, 3e-3, weights=weights)
+    np.testing.assert_array_equal(u_gap, u_garbage)
+    assert np.all(np.isfinite(u_gap)) and np.all(np.isfinite(w_gap))
+    # inside the hole: as close to the truth as the full fit is (measured 9e-4 vs 9e-4)
+    assert np.abs(u_gap - clean).max() < 1.2 * np.abs(u_full - clean).max() + 1e-4
+    assert np.abs(u_gap - u_full)[780:840].max() < 5e-4
+    rms = np.sqrt(np.mean(w_full ** 2))
+    assert np.sqrt(np.mean((w_gap - w_full) ** 2)) < 0.05 * rms
+    # weights do pull: fitting only the first half leaves the second half to the regulariser
+    half = np.where(np.arange(f.size) < 1000, 1.0, 0.0)
+    u_half, _ = smooth(f, 0.01, 3e-3, weights=half)
+    assert np.abs(u_half[:900] - u_full[:900]).max() < 2e-3
+    d2 = np.diff(u_half[1100:], 2)
+    assert np.abs(d2).max() < 1e-6 * np.abs(u_half).max()   # a straight continuation: no invented structure
+
+
+@pytest.mark.parametrize("factor, offset", [(1e-3, 0.0), (1e3, 0.0), (1.0, 7.0), (-2.0, -3.0)])
+def test_weighted_smoothing_is_equivariant(factor, offset):
+    _, _, f = _ramp_signal(seed=6)
+    weights = np.ones_like(f)
+    weights[[5, 6, 7, 500, 1200, 1201, 1999]] = 0.0
+    weights[300:330] = 0.5
+    u, w = smooth(f, 0.01, 3e-3, weights=weights)
+    us, ws = smooth(factor * f + offset, 0.01, 3e-3, weights=weights)
+    np.testing.assert_allclose(us, factor * u + offset, rtol=1e-6, atol=1e-9 * abs(factor) + 1e-9 * abs(offset))
+    np.testing.assert_allclose(ws, factor * w, rtol=1e-6, atol=1e-9 * abs(factor) * np.abs(w).max())
+    q = smooth_quadratic(f, 0.01, 0.1, weights=weights)
+    qs = smooth_quadratic(factor * f + offset, 0.01, 0.1, weights=weights)
+    np.testing.assert_allclose(qs, factor * q + offset, rtol=1e-9, atol=1e-9 * (abs(factor) + abs(offset)))
+
+
+def test_weighted_functional_decreases_and_rate_independence_holds():
+    _, _, f = _ramp_signal(n=4000, dt=0.005, seed=8)
+    weights = np.ones_like(f)
+    weights[1000:1040] = 0.0
+    _, _, loose = smooth(f, 0.005, 1e-2, tol=1e-2, return_info=True, weights=weights)
+    _, _, tight = smooth(f, 0.005, 1e-2, tol=1e-6, max_iter=500, return_info=True, weights=weights)
+    assert tight.converged and tight.functional <= loose.functional * (1 + 1e-12)
+    # the same record at half the rate with the same hole in seconds gives the same derivative
+    w_fine = smooth(f, 0.005, 1e-2, weights=weights)[1]
+    w_coarse = smooth(f[::2], 0.01, 1e-2, weights=weights[::2])[1]
+    ref = np.sqrt(np.mean(w_fine ** 2))
+    assert np.sqrt(np.mean((w_fine[::2] - w_coarse) ** 2)) / ref < 0.1
+
+
+def test_weight_errors():
+    f = np.linspace(0.0, 1.0, 50)
+    with pytest.raises(UserError, match="shape"):
+        smooth(f, 0.01, 1.0, weights=np.ones(49))
+    with pytest.raises(UserError, match=">= 0"):
+        smooth(f, 0.01, 1.0, weights=-np.ones(50))
+    with pytest.raises(UserError, match="at least 3 samples with a positive weight"):
+        smooth(f, 0.01, 1.0, weights=np.r_[1.0, 1.0, np.zeros(48)])
+    holes = f.copy()
+    holes[10] = np.nan
+    with pytest.raises(UserError, match="where the weight is positive"):
+        smooth(holes, 0.01, 1.0, weights=np.ones(50))

@@ -43,6 +43,16 @@ standard deviations per s^2) are penalised quadratically instead of absolutely.
 
 The derivative at the nodes is the central difference of ``u`` (second-order one-sided
 differences at the two end nodes).
+
+Missing samples (fidelity weights).  ``weights`` (n,) >= 0 multiply the fidelity term per
+node, ``1/2 * sum_i w_i (u_i - f_i)^2 dt``; each step solves ``(W + alpha D2^T Q_k D2) u = W g``
+with the same banded Cholesky factorisation.  A sample with weight zero does not pull on
+``u`` at all (its value may be NaN): there ``u`` is what the regulariser makes of its
+neighbours — across a gap TVR continues with the least total variation of the slope, i.e.
+it interpolates and does not invent structure.  The centre and scale of the normalisation
+are the weighted mean and standard deviation, so the equivariance in amplitude and offset
+holds with weights, and all weights one is the unweighted problem exactly.  At least three
+samples need a positive weight (two fix the linear part the regulariser leaves free).
 """
 
 from __future__ import annotations
@@ -72,7 +82,8 @@ class TVRInfo:
     scale: float
 
 
-def _check(signal, dt, alpha) -> np.ndarray:
+def _check(signal, dt, alpha, weights=None) -> tuple[np.ndarray, np.ndarray | None]:
+    """Validated float64 signal (n,) and weights (n,) or None (all one); NaN where w = 0 -> 0."""
     from modelgen.errors import UserError
 
     f = np.asarray(signal, dtype=np.float64)
@@ -80,13 +91,46 @@ def _check(signal, dt, alpha) -> np.ndarray:
         raise UserError(f"signal must be 1-D, got shape {f.shape}")
     if f.size < 3:
         raise UserError(f"signal needs at least 3 samples, got {f.size}")
-    if not np.all(np.isfinite(f)):
-        raise UserError("signal contains NaN or infinite values")
+    w = None
+    if weights is not None:
+        w = np.asarray(weights, dtype=np.float64)
+        if w.shape != f.shape:
+            raise UserError(f"weights must have the shape of the signal {f.shape}, got {w.shape}")
+        if not np.all(np.isfinite(w) & (w >= 0)):
+            raise UserError("weights must be finite and >= 0")
+        if np.count_nonzero(w) < 3:
+            raise UserError(f"signal needs at least 3 samples with a positive weight, got {np.count_nonzero(w)}")
+        if not np.all(np.isfinite(f[w > 0])):
+            raise UserError("signal contains NaN or infinite values where the weight is positive")
+        if np.all(w == 1.0):
+            w = None
+        else:
+            f = np.where(w > 0, f, 0.0)
+    elif not np.all(np.isfinite(f)):
+        raise UserError("signal contains NaN or infinite values (give them weight zero)")
     if not (np.isfinite(dt) and dt > 0):
         raise UserError(f"dt must be a positive number of seconds, got {dt!r}")
     if not (np.isfinite(alpha) and alpha > 0):
         raise UserError(f"alpha must be positive (units s^2), got {alpha!r}")
-    return f
+    return f, w
+
+
+def _normalisation(f: np.ndarray, w: np.ndarray | None) -> tuple[float, float]:
+    """(centre, scale): the (weighted) mean and standard deviation of the signal."""
+    if w is None:
+        return float(np.mean(f)), float(np.std(f))
+    total = float(np.sum(w))
+    centre = float(np.sum(w * f) / total)
+    return centre, float(np.sqrt(np.sum(w * (f - centre) ** 2) / total))
+
+
+def _bridge(g: np.ndarray, w: np.ndarray | None) -> np.ndarray:
+    """Start of the iteration: ``g`` with zero-weight samples linearly interpolated."""
+    if w is None or np.all(w > 0):
+        return g
+    k = np.arange(g.size)
+    known = w > 0
+    return np.interp(k, k[known], g[known])
 
 
 def _gradient(u: np.ndarray, dt: float) -> np.ndarray:
@@ -102,15 +146,16 @@ def _second_difference(u: np.ndarray, dt: float) -> np.ndarray:
     return (u[:-2] - 2.0 * u[1:-1] + u[2:]) / (dt * dt)
 
 
-def _system(q: np.ndarray, n: int, scale: float) -> np.ndarray:
-    """Lower banded form (3, n) of ``I + scale * D2^T diag(q) D2`` with unit-stencil D2.
+def _system(q: np.ndarray, n: int, scale: float, w: np.ndarray | None = None) -> np.ndarray:
+    """Lower banded form (3, n) of ``W + scale * D2^T diag(q) D2`` with unit-stencil D2.
 
-    ``q`` has n-2 entries (one per second-difference row); ``scale`` carries alpha/dt^4.
+    ``q`` has n-2 entries (one per second-difference row); ``scale`` carries alpha/dt^4;
+    ``w`` (n,) the fidelity weights (None: the identity).
     """
     qp = np.zeros(n + 2)
     qp[2:n] = q
     ab = np.zeros((3, n))
-    ab[0] = 1.0 + scale * (qp[2:] + 4.0 * qp[1:-1] + qp[:-2])
+    ab[0] = (1.0 if w is None else w) + scale * (qp[2:] + 4.0 * qp[1:-1] + qp[:-2])
     ab[1, :-1] = -2.0 * scale * (qp[2:n + 1] + qp[1:n])
     ab[2, :-2] = scale * q
     return ab
@@ -125,12 +170,14 @@ def smooth(
     tol: float = 1e-4,
     max_iter: int = 200,
     return_info: bool = False,
+    weights=None,
 ):
     """TV-regularised smoothing: the minimiser ``u`` of ``J`` and its derivative ``w = u'``.
 
     Parameters
     ----------
-    signal: (n,) samples, uniformly spaced, any unit ``[f]``; n >= 3.
+    signal: (n,) samples, uniformly spaced, any unit ``[f]``; n >= 3; may hold NaN where
+        ``weights`` is zero.
     dt: sampling interval in s.
     alpha: regularisation weight in s^2 (signal normalised to unit standard deviation);
         larger is smoother. Independent of the rate, the length and the amplitude.
@@ -138,34 +185,36 @@ def smooth(
     tol: stop when the relative change of the derivative between iterations is below it.
     max_iter: guard on the number of iterations.
     return_info: also return a :class:`TVRInfo`.
+    weights: optional (n,) fidelity weights >= 0 (dimensionless; None = all one). Weight
+        zero marks a missing sample, bridged by the regulariser (module docstring).
 
     Returns
     -------
     (u, w) each (n,) float64 — smoothed signal in ``[f]`` and derivative in ``[f]/s``;
     with ``return_info`` a third item, the :class:`TVRInfo`.
     """
-    f = _check(signal, dt, alpha)
+    f, fw = _check(signal, dt, alpha, weights)
     n = f.size
-    centre = float(np.mean(f))
-    scale = float(np.std(f))
+    centre, scale = _normalisation(f, fw)
     if not scale > 1e-13 * max(abs(centre), np.finfo(float).tiny):  # constant up to rounding
         u = np.full(n, centre)
         w = np.zeros(n)
         info = TVRInfo(0, True, 0.0, 0.0, 0.0)
         return (u, w, info) if return_info else (u, w)
     g = (f - centre) / scale
+    rhs = g if fw is None else fw * g
     eps = (eps_rel / alpha) ** 2
     stencil = alpha / dt**4
 
-    u = g
+    u = _bridge(g, fw)
     w = _gradient(u, dt)
     change = np.inf
     converged = False
     it = 0
-    for it in range(1, max_iter + 1):
+    for it in range(1, max_iter + 1):  # noqa: B007  (the count is reported)
         z = _second_difference(u, dt) * dt * dt  # unit-stencil second difference
         q = 1.0 / np.sqrt(z * z / dt**4 + eps)
-        u = solveh_banded(_system(q, n, stencil), g, lower=True, check_finite=False)
+        u = solveh_banded(_system(q, n, stencil, fw), rhs, lower=True, check_finite=False)
         w_new = _gradient(u, dt)
         norm = np.linalg.norm(w_new)
         change = np.linalg.norm(w_new - w) / norm if norm > 0 else 0.0
@@ -174,7 +223,8 @@ def smooth(
             converged = True
             break
     d2 = _second_difference(u, dt)
-    functional = alpha * np.sum(np.sqrt(d2 * d2 + eps)) * dt + 0.5 * np.sum((u - g) ** 2) * dt
+    misfit = (u - g) ** 2 if fw is None else fw * (u - g) ** 2
+    functional = alpha * np.sum(np.sqrt(d2 * d2 + eps)) * dt + 0.5 * np.sum(misfit) * dt
     info = TVRInfo(it, converged, float(change), float(functional), scale)
     u_out = centre + scale * u
     w_out = scale * w
@@ -185,23 +235,25 @@ def differentiate(signal, dt: float, alpha: float, **options) -> np.ndarray:
     """TV-regularised derivative of ``signal`` (n,) sampled every ``dt`` s, in ``[signal]/s``.
 
     ``alpha`` (s^2) weighs total variation of the derivative against fidelity; ``options``
-    are those of :func:`smooth` (``eps_rel``, ``tol``, ``max_iter``). Same length as the
-    signal. See the module docstring for the functional, discretisation and boundaries.
+    are those of :func:`smooth` (``eps_rel``, ``tol``, ``max_iter``, ``weights``). Same
+    length as the signal. See the module docstring for the functional, discretisation and boundaries.
     """
     options.pop("return_info", None)
     return smooth(signal, dt, alpha, **options)[1]
 
 
-def smooth_quadratic(signal, dt: float, tau: float) -> np.ndarray:
+def smooth_quadratic(signal, dt: float, tau: float, weights=None) -> np.ndarray:
     """Quadratic (Whittaker) smoothing for slowly varying, controlled inputs.
 
-    Minimises ``1/2 integral (u - f)^2 dt + 1/2 tau^4 integral (u'')^2 dt`` with the same
-    grid, second differences and natural ends as :func:`smooth`; one banded solve.
+    Minimises ``1/2 sum_i w_i (u_i - f_i)^2 dt + 1/2 tau^4 integral (u'')^2 dt`` with the
+    same grid, second differences and natural ends as :func:`smooth`; one banded solve.
     ``tau`` (s) is the time scale below which variation is removed (the filter's
     half-power frequency is ``1/(2 pi tau)``). Linear in the signal, independent of the
-    rate. Returns ``u`` (n,) in the signal's units.
+    rate. ``weights`` (n,) >= 0 as in :func:`smooth` (zero: missing sample, bridged by a
+    cubic-spline-like interpolation; None: all one). Returns ``u`` (n,) in the signal's units.
     """
-    f = _check(signal, dt, tau)
+    f, w = _check(signal, dt, tau, weights)
     n = f.size
     q = np.ones(n - 2)
-    return solveh_banded(_system(q, n, tau**4 / dt**4), f, lower=True, check_finite=False)
+    rhs = f if w is None else w * f
+    return solveh_banded(_system(q, n, tau**4 / dt**4, w), rhs, lower=True, check_finite=False)
