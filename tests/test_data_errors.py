@@ -145,22 +145,35 @@ def reasons(path):
 
 
 def test_nan_run(tmp_path):
+    """A dropout up to --max-gap is bridged and counted; a longer one fails with the time."""
     mu = table()["mu"].copy()
-    mu[350:362] = np.nan
+    mu[350:362] = np.nan          # 0.12 s: bridged
+    mu[700:760] = np.nan          # 0.6 s > 0.5 s: fails
     got, proc = reasons(write(tmp_path / "nan.csv", table(mu=mu)))
-    assert got[1] == ("ok", "") and got[3] == ("ok", "")
-    status, reason = got[2]
+    assert got[1] == ("ok", "") and got[2] == ("ok", "")
+    record = proc.index[1].decisions()
+    assert (record["n_bridged"], record["n_nonfinite"], record["n_analysed"]) == (12, 12, 300)
+    status, reason = got[3]
     assert status == "failed"
-    assert "NaN/inf in mu: 12 sample(s), first run of 12 from row 351 (t=3.5 s)" in reason
+    assert reason == ("missing samples: 60 in a row (0.6 s; NaN/inf in mu) from row 701 (t=7 s), "
+                      "longer than the longest bridged gap (0.5 s)")
     info = proc.info()
-    assert info["n_failed"] == 1 and info["problems"][0].startswith("application 2 (row 301): NaN/inf")
+    assert info["n_failed"] == 1 and info["problems"][0].startswith("application 3 (row 601): missing samples")
+    assert info["preparation"]["n_bridged"] == 12 and info["preparation"]["applications_bridged"] == 1
+    # the same file with a longer allowed gap: nothing fails, 72 samples bridged
+    wide = open_procedure(tmp_path / "nan.csv", max_gap=0.7)
+    assert wide.n_ok == 3 and wide.preparation()["n_bridged"] == 72
 
 
 def test_inf_in_parquet(tmp_path):
     force = table()["normal_force"].copy()
     force[10] = np.inf
-    got, _ = reasons(write(tmp_path / "inf.parquet", table(normal_force=force)))
-    assert got[1][0] == "failed" and "NaN/inf in normal_force" in got[1][1]
+    force[400:460] = -np.inf
+    got, proc = reasons(write(tmp_path / "inf.parquet", table(normal_force=force)))
+    assert got[1] == ("ok", "") and proc.index[0].decisions()["n_bridged"] == 1
+    app = next(proc.applications())
+    assert np.isnan(app.normal_force[10]) and app.missing.sum() == 1
+    assert got[2][0] == "failed" and "NaN/inf in normal_force" in got[2][1]
 
 
 def test_time_backwards(tmp_path):
@@ -207,22 +220,27 @@ def test_too_short(tmp_path):
 
 
 def test_impossible_values_flagged(tmp_path):
+    """Sustained non-physical values fail the application; an isolated one is a missing sample."""
     force = table()["normal_force"].copy()
-    force[20] = -5.0
+    force[20:30] = -5.0
     mu = table()["mu"].copy()
-    mu[320] = 2.4
-    got, _ = reasons(write(tmp_path / "phys.parquet", table(normal_force=force, mu=mu)))
-    assert got[1][0] == "failed" and "negative normal force: -5 at row 21" in got[1][1]
+    mu[320:325] = 2.4
+    mu[700] = -0.1               # isolated: bridged and counted
+    got, proc = reasons(write(tmp_path / "phys.parquet", table(normal_force=force, mu=mu)))
+    assert got[1] == ("failed", "negative normal force: -5 at row 21 (t=0.2 s) (10 consecutive sample(s), "
+                                "more than 3; 10 sample(s) in total)")
     assert got[2][0] == "failed" and "mu outside [0, 2]: 2.4 at row 321" in got[2][1]
     assert got[3] == ("ok", "")
+    assert proc.index[2].decisions()["n_excursions"] == 1 and proc.index[2].decisions()["n_bridged"] == 1
 
 
 def test_info_cli_lists_problems(tmp_path, capsys):
     mu = table()["mu"].copy()
     mu[5] = np.nan
+    mu[100:200] = np.nan
     path = write(tmp_path / "p.csv", table(mu=mu))
     assert main(["data", "info", str(path)]) == 0
     out = capsys.readouterr().out
     assert "applications  3 (2 ok, 1 failed)" in out
-    assert "application 1 (row 1): NaN/inf in mu" in out
+    assert "application 1 (row 1): missing samples: 100 in a row (1 s; NaN/inf in mu) from row 101" in out
     assert "rate          100 Hz" in out

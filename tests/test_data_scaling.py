@@ -8,6 +8,7 @@ import pytest
 from modelgen.data import synth
 from modelgen.data.scaling import (reference_power, scale_factor, steady_state,
                                    to_model_units, to_tribometer_units)
+from modelgen.errors import UserError
 
 
 def test_parameter_map():
@@ -42,5 +43,7 @@ def test_mapped_law_gives_identical_trajectories():
 
 def test_reference_power_is_median_of_application_means():
     assert reference_power([100.0, 300.0, 200.0, 1000.0]) == pytest.approx(250.0)
-    with pytest.raises(ValueError):
+    with pytest.raises(UserError):
         scale_factor(7.5, 0.0)
+    with pytest.raises(UserError):
+        reference_power([float("nan")])

@@ -38,6 +38,15 @@ def _model_study(name, label, dim, n=60, seed=0):
     return ms
 
 
+PREPARATION = {"options": {"contact": 0.05, "plateau_quantile": 0.95, "contact_hold": 5, "max_gap": 0.5,
+                           "spike_sigmas": 8.0, "spike_half_width": 5, "max_excursion": 3, "force_offset": "none"},
+               "trimmed_before": 1234, "trimmed_after": 567, "n_analysed": 300000, "applications_trimmed": 60,
+               "n_bridged": 89, "applications_bridged": 7, "n_nonfinite": 80, "n_spikes": 9, "n_excursions": 0,
+               "n_rows_inserted": 0, "n_time_filled": 0,
+               "force_offset_n": {"min": -0.9, "median": -0.8, "max": -0.7, "n_estimated": 60},
+               "force_offset_policy": "none", "force_offset_applied": {"n_applications": 0}, "notes": {}}
+
+
 @pytest.fixture(scope="module")
 def result():
     models = {"m_coulomb": _model_study("m_coulomb", "Coulomb", 1),
@@ -50,12 +59,16 @@ def result():
                "headline": study._headline({k: m.summary for k, m in models.items()}),
                "comparison": study._comparison({k: m.summary for k, m in models.items()}),
                "data": {"path": "/x/proc.parquet", "name": "proc.parquet", "sha256": "ab" * 32,
-                        "n_applications": 60, "n_failed_upstream": 0, "info": {}},
+                        "n_applications": 60, "n_failed_upstream": 0,
+                        "info": {"n_applications": 60, "preparation": PREPARATION}},
                "scaling": None,
                "provenance": {"models": {k: {"files": [f"{k}.toml"], "sha256": "cd" * 32} for k in models},
                               "versions": {"modelgen": "0.1.0"}, "seed": 3,
                               "executor": {"kind": "in-process", "workers": 1}, "timings": {"fit": 1.0}}}
-    return study.StudyResult(summary, models, np.linspace(0.3, 0.5, 60), example, np.arange(1, 61))
+    reader = {i: {"n_rows": 5100, "n_analysed": 5000, "trimmed_before": 70, "trimmed_after": 30,
+                  "n_bridged": i % 3, "force_offset_n": -0.8, "force_offset_applied_n": 0.0, "reader_notes": ""}
+              for i in range(1, 61)}
+    return study.StudyResult(summary, models, np.linspace(0.3, 0.5, 60), example, np.arange(1, 61), reader)
 
 
 def test_summary_numbers(result):
@@ -106,4 +119,8 @@ def test_write_outputs(result, tmp_path):
     ok = rows[0]
     assert float(ok["max_re_min"]) <= float(ok["max_re_nominal"]) <= float(ok["max_re_max"])
     assert ok["stable_nominal"] in ("true", "false")
+    # the reader's decisions are carried per application and summarised in the report
+    assert (ok["trimmed_before"], ok["trimmed_after"], ok["force_offset_n"]) == ("70", "30", "-0.8")
+    assert [r["n_bridged"] for r in rows[:3]] == ["1", "2", "0"]
+    assert "How the measurement was read" in html and "1234" in html and "not subtracted" in html
     assert set(paths) >= {"summary.json", "applications.csv", "report.html"}

@@ -11,6 +11,7 @@ import pytest
 from modelgen.cli import main
 
 FAILED_APP = 5
+BRIDGED_APP = 7
 
 
 @pytest.fixture(scope="module")
@@ -21,10 +22,14 @@ def procedure(tmp_path_factory):
     path = folder / "small.parquet"
     synthesize(path, n_applications=40, seed=1, duration=20.0)
     table = pq.read_table(path).to_pydict()
-    # corrupt one application: a run of NaN in the COF makes it fail validation upstream
+    # corrupt one application: a run of NaN in the COF longer than the bridged maximum
+    # (0.5 s) makes it fail validation upstream; a short dropout in another is bridged
     rows = [i for i, a in enumerate(table["application"]) if a == FAILED_APP]
-    for i in rows[100:110]:
+    for i in rows[100:160]:
         table["mu"][i] = float("nan")
+    rows = [i for i, a in enumerate(table["application"]) if a == BRIDGED_APP]
+    for i in rows[300:310]:
+        table["temperature"][i] = float("nan")
     import pyarrow as pa
 
     pq.write_table(pa.table(table), path)
@@ -80,7 +85,9 @@ def test_failed_application_is_kept_and_excluded(baseline):
     bad = [r for r in rows if r["application"] == str(FAILED_APP)]
     assert len(bad) == 2
     for r in bad:
-        assert r["status"] == "failed" and "NaN" in r["reason"] and r["max_re_nominal"] == ""
+        assert r["status"] == "failed" and "NaN/inf in mu" in r["reason"] and r["max_re_nominal"] == ""
+    bridged = [r for r in rows if r["application"] == str(BRIDGED_APP)]
+    assert [(r["status"], r["n_bridged"]) for r in bridged] == [("ok", "10"), ("ok", "10")]
     for name, r in summary["results"].items():
         failed = [row for row in rows if row["model"] == name and row["status"] != "ok"]
         assert r["n_failed"] == len(failed) >= 1

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
-import json
+import math
 
 import click
+
+from .reading import read_options, reader_options
 
 COLUMNS_HELP = ("Map documented names (time, application, mu, temperature, normal_force, "
                 "velocity) to the file's columns, e.g. mu=COF,temperature=T_disc.")
@@ -30,18 +32,83 @@ def _fmt_spread(spread, unit):
     return f"{spread['median']:.6g} {unit} (min {spread['min']:.6g}, max {spread['max']:.6g})"
 
 
+def _preparation_lines(prep: dict, n_apps: int) -> list[str]:
+    """The reader's decisions over all applications, for ``data info``."""
+    o = prep["options"]
+    lines = [
+        f"contact       loaded phase where F_n > {100 * o['contact']:g} % of each application's plateau "
+        f"(95th percentile of |F_n|), held {o['contact_hold']} samples",
+        f"trimmed       {prep['trimmed_before']:,} samples before, {prep['trimmed_after']:,} after the loaded "
+        f"phase (in {prep['applications_trimmed']} of {n_apps} applications); {prep['n_analysed']:,} analysed",
+        f"bridged       {prep['n_bridged']:,} samples with a missing value in {prep['applications_bridged']} "
+        f"application(s) (NaN/inf {prep['n_nonfinite']:,}, spikes {prep['n_spikes']:,}, non-physical "
+        f"excursions {prep['n_excursions']:,}, rows missing {prep['n_rows_inserted']:,}); longest bridged "
+        f"gap {o['max_gap']:g} s",
+    ]
+    if prep["n_time_filled"]:
+        lines.append(f"time stamps   {prep['n_time_filled']:,} missing time stamp(s) taken from the uniform grid")
+    off = prep["force_offset_n"]
+    estimate = (f"estimated in {off['n_estimated']} application(s): median {off['median']:.4g} N "
+                f"(min {off['min']:.4g}, max {off['max']:.4g})" if off else "not estimated (no unloaded samples)")
+    policy = prep["force_offset_policy"]
+    applied = prep["force_offset_applied"]
+    if policy == "none":
+        action = "not subtracted (--force-offset none)"
+    elif policy == "auto":
+        action = f"subtracted in {applied['n_applications']} application(s) (--force-offset auto)"
+    else:
+        action = f"{policy:.4g} N subtracted from every application (--force-offset {policy:g})"
+    lines.append(f"F_n offset    {estimate}; {action}")
+    for note, count in prep["notes"].items():
+        if not note.startswith("normal-force offset") or policy == "auto" and "not estimated" in note:
+            lines.append(f"  {count} × {note}")
+    return lines
+
+
+def _fmt_value(value) -> str:
+    if value is None:
+        return "–"
+    if isinstance(value, float):
+        return "–" if not math.isfinite(value) else f"{value:.4g}"
+    return str(value)
+
+
+def _application_lines(records: list[dict]) -> list[str]:
+    keys = ("id", "status", "trimmed_before", "trimmed_after", "n_analysed", "n_bridged", "n_spikes",
+            "force_offset_n", "force_offset_applied_n")
+    head = ("application", "status", "trim_before", "trim_after", "analysed", "bridged", "spikes",
+            "offset_N", "subtracted_N")
+    rows = [head] + [tuple(_fmt_value(r.get(k)) for k in keys) for r in records]
+    widths = [max(len(row[i]) for row in rows) for i in range(len(head))]
+    out = ["  " + "  ".join(c.rjust(w) for c, w in zip(row, widths)) for row in rows]
+    return ["per application"] + out
+
+
 @command.command("info")
 @click.argument("file", type=click.Path(dir_okay=True))
 @click.option("--columns", default=None, metavar="NAME=COLUMN,...", help=COLUMNS_HELP)
+@reader_options
 @click.option("--plot", "plot_out", type=click.Path(dir_okay=False), default=None,
               help="Write an overview PNG: COF, temperature and |F_n v| over sample number.")
-@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-def info(file, columns, plot_out, as_json):
-    """Validate FILE and print applications, samples, rate, ranges and problems found."""
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON (with one record per application).")
+@click.option("--per-application", "per_application", is_flag=True,
+              help="Also list every application's trimmed, bridged and offset numbers.")
+@click.option("--strict", is_flag=True,
+              help="Exit with status 2 (one line) when no application is usable.")
+def info(file, columns, contact, max_gap, force_offset, plot_out, as_json, per_application, strict):
+    """Validate FILE and print applications, samples, rate, ranges, the reader's decisions
+    (loaded phase, bridged samples, force offset) and the problems found."""
     from ..data import open_procedure, parse_column_mapping
 
-    proc = open_procedure(file, columns=parse_column_mapping(columns))
-    summary = proc.info()
+    options = read_options(contact, max_gap, force_offset)
+    if plot_out:
+        from ..data.plot import check_plot_target
+
+        check_plot_target(plot_out)
+    proc = open_procedure(file, columns=parse_column_mapping(columns), options=options)
+    if strict:
+        proc.require_usable()
+    summary = proc.info(per_application=as_json or per_application)
     summary["sha256"] = proc.sha256
     if plot_out:
         from ..data.plot import plot_procedure
@@ -49,7 +116,9 @@ def info(file, columns, plot_out, as_json):
         plot_procedure(proc, plot_out)
         summary["plot"] = str(plot_out)
     if as_json:
-        click.echo(json.dumps(summary, indent=2))
+        from ..report.write import summary_json
+
+        click.echo(summary_json(summary), nl=False)
         return
     r = summary["ranges"]
     lines = [
@@ -57,7 +126,7 @@ def info(file, columns, plot_out, as_json):
         f"applications  {summary['n_applications']} ({summary['n_ok']} ok, {summary['n_failed']} failed)",
         f"samples       {summary['n_samples']:,}",
         f"rate          {_fmt_spread(summary['rate_hz'], 'Hz')}",
-        f"duration      {_fmt_spread(summary['duration_s'], 's')} per application",
+        f"duration      {_fmt_spread(summary['duration_s'], 's')} per application (loaded phase)",
         f"time          {_fmt_range(r['time'], 's')}",
         f"mu            {_fmt_range(r['mu'])}",
         f"temperature   {_fmt_range(r['temperature'], '°C')}",
@@ -73,9 +142,12 @@ def info(file, columns, plot_out, as_json):
                      f"(median of per-application mean |F_n v|)")
     if summary["columns"]:
         lines.append("columns       " + ", ".join(f"{k}={v}" for k, v in summary["columns"].items()))
+    lines += _preparation_lines(summary["preparation"], summary["n_applications"])
     problems = summary["problems"]
     lines.append(f"problems      {len(problems) or 'none'}")
     lines += [f"  {p}" for p in problems]
+    if per_application:
+        lines += _application_lines(summary["applications"])
     if plot_out:
         lines.append(f"plot          {plot_out}")
     click.echo("\n".join(lines))

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from .reading import read_options, reader_options
+
 
 @click.command("fit")
 @click.option("--data", "data", type=click.Path(dir_okay=False), default=None,
@@ -19,12 +21,16 @@ import click
 @click.option("--refine", is_flag=True, help="Refine each fit by output error (simulate and match).")
 @click.option("--alpha-mu", type=float, default=None, help="TVR weight for the COF, s^2.")
 @click.option("--alpha-T", "alpha_T", type=float, default=None, help="TVR weight for the temperature, s^2.")
-def command(data, model, out, columns, jobs, refine, alpha_mu, alpha_T):
+@reader_options
+def command(data, model, out, columns, jobs, refine, alpha_mu, alpha_T, contact, max_gap, force_offset):
     """Fit the friction law of MODEL to each application; write OUT/parameters.csv.
 
     One row per application: the law parameters (tribometer units), the smoothed COF
     mean/min/max, the bias bands, diagnostics, a status (ok, non-identifiable, failed)
-    and the reason. Applications the reader rejected are kept with their reason.
+    and the reason, and the reader's decisions (samples trimmed outside the loaded phase,
+    bridged, force offset). Applications the reader rejected are kept with their reason.
+    When every application failed, parameters.csv is still written and the command exits
+    with status 2 and one line.
     """
     import csv
     import os
@@ -45,7 +51,10 @@ def command(data, model, out, columns, jobs, refine, alpha_mu, alpha_T):
     for name in ("alpha_mu", "alpha_T"):
         if name in options and not options[name] > 0:
             raise UserError(f"--{name.replace('_', '-')} must be positive, got {options[name]}")
-    procedure = open_procedure(data if data else default_procedure(), columns=parse_column_mapping(columns))
+    reading = read_options(contact, max_gap, force_offset)
+    procedure = open_procedure(data if data else default_procedure(), columns=parse_column_mapping(columns),
+                               options=reading)
+    procedure.require_usable()
     prepared = prepare(law)
     workers = (os.cpu_count() or 1) if jobs == 0 else jobs
     if workers < 1:
@@ -71,6 +80,11 @@ def command(data, model, out, columns, jobs, refine, alpha_mu, alpha_T):
         for row in rows:
             writer.writerow({k: (f"{v:.10g}" if isinstance(v, float) else v) for k, v in row.items()})
     counts = {s: sum(f.status == s for f in fits) for s in ("ok", "non-identifiable", "failed")}
+    if not counts["ok"] and not counts["non-identifiable"]:
+        from ..data.reasons import no_usable
+
+        raise no_usable(len(fits), [f.reason for f in fits], source=str(procedure.path),
+                        prefix=f"{law.name}: ", suffix=f"; per application in {target}")
     click.echo(f"fitted {law.name} to {len(fits)} applications "
                f"({counts['ok']} ok, {counts['non-identifiable']} non-identifiable, {counts['failed']} failed)"
                f" -> {target}")

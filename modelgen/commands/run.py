@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from ..errors import UserError
+from .reading import read_options, reader_options
 
 
 def parse_alphas(text: str) -> tuple[float, ...]:
@@ -37,8 +38,10 @@ def parse_alphas(text: str) -> tuple[float, ...]:
 @click.option("--bootstrap", "n_boot", type=int, default=2000, show_default=True, help="Bootstrap resamples.")
 @click.option("--backend", type=click.Choice(["auto", "c", "numpy", "reference"]), default="auto",
               show_default=True, help="Evaluator of the eigenvalues.")
+@reader_options
 @click.option("--quiet", is_flag=True, help="No progress output.")
-def command(data, columns, models, out_dir, seed, workers, scheduler, mc, alphas, n_boot, backend, quiet):
+def command(data, columns, models, out_dir, seed, workers, scheduler, mc, alphas, n_boot, backend,
+            contact, max_gap, force_offset, quiet):
     """Probability of stability of the brake model per friction model, as a fuzzy number.
 
     Identifies each friction law per application, propagates the aleatory spread (empirical
@@ -59,8 +62,9 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, mc, alphas
         raise UserError(f"--mc must be >= 0, got {mc}")
     if n_boot < 1:
         raise UserError(f"--bootstrap must be >= 1, got {n_boot}")
+    reading = read_options(contact, max_gap, force_offset)
     options = StudyOptions(models=names, alphas=parse_alphas(alphas), seed=seed, n_boot=n_boot,
-                           mc=mc, backend=backend)
+                           mc=mc, backend=backend, read_options=reading)
     stages = Stages(quiet=quiet)
     with make_executor(workers=workers, scheduler=scheduler) as executor:
         result = run_study(data, parse_column_mapping(columns) or None, options, executor, stages)

@@ -8,6 +8,8 @@ the plot costs the same for 2.3 million or 23 million samples.
 from __future__ import annotations
 
 import math
+import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -31,12 +33,32 @@ def _envelope(values: np.ndarray, width: int):
     return starts, lo, hi, mean
 
 
+def check_plot_target(out) -> None:
+    """Refuse a plot destination that cannot be written, before any work: a folder, a
+    path under a file, a folder without write permission, a special file system. A real
+    probe (a temporary file created and removed beside the target) decides."""
+    out = Path(out)
+    try:
+        if out.is_dir():
+            raise UserError("--plot: is a directory (give a .png file name)", source=str(out))
+        if out.exists() and not out.is_file():
+            raise UserError("--plot: not a regular file", source=str(out))
+        parent = out.parent
+        parent.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=f".{out.name[:40]}.", suffix=".probe", dir=parent)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise UserError(f"--plot: cannot write here ({exc.strerror or exc})", source=str(out)) from None
+
+
 def plot_procedure(procedure, out, bins: int = 4000) -> Path:
     """Write the overview PNG of ``procedure`` (a :class:`~modelgen.data.read.Procedure`).
 
     Three stacked panels over the global sample number: (a) COF, (b) temperature in °C,
     (c) friction power |F_n v| in W; min/max envelope per bin with the bin mean as a
-    line; failed applications shaded. Returns the output path.
+    line; every row of the file (as measured); failed applications shaded orange, the
+    samples trimmed outside the loaded phases grey. Returns the output path.
     """
     import matplotlib
 
@@ -47,9 +69,9 @@ def plot_procedure(procedure, out, bins: int = 4000) -> Path:
     total = sum(a.n_samples for a in procedure.index)
     width = max(1, math.ceil(total / bins))
     series = {"mu": [], "temperature": [], "power": []}
-    x_parts, failed = [], []
+    x_parts, failed, trimmed = [], [], []
     offset = 0
-    for app in procedure.applications():
+    for app in procedure.applications(analysed=False):
         data = {"mu": app.mu, "temperature": app.temperature, "power": app.power}
         for name, values in data.items():
             starts, lo, hi, mean = _envelope(values, width)
@@ -57,6 +79,11 @@ def plot_procedure(procedure, out, bins: int = 4000) -> Path:
         x_parts.append(offset + starts)
         if app.status != "ok":
             failed.append((offset, offset + app.n_samples))
+        before, after = app.decisions.get("trimmed_before") or 0, app.decisions.get("trimmed_after") or 0
+        if before:
+            trimmed.append((offset, offset + before))
+        if after:
+            trimmed.append((offset + app.n_samples - after, offset + app.n_samples))
         offset += app.n_samples
     x = np.concatenate(x_parts) if x_parts else np.zeros(0)
 
@@ -72,8 +99,11 @@ def plot_procedure(procedure, out, bins: int = 4000) -> Path:
         ax.grid(alpha=0.3)
         for a, b in failed:
             ax.axvspan(a, b, color="orange", alpha=0.3, linewidth=0)
+        for a, b in trimmed:
+            ax.axvspan(a, b, color="0.6", alpha=0.25, linewidth=0)
     axes[0].set_title(f"{procedure.path.name}: {len(procedure.index)} applications, "
-                      f"{total:,} samples" + (f", {len(failed)} failed (shaded)" if failed else ""))
+                      f"{total:,} samples" + (f", {len(failed)} failed (shaded)" if failed else "")
+                      + (" (grey: outside the loaded phase, not analysed)" if trimmed else ""))
     axes[-1].set_xlabel("sample number")
     fig.tight_layout()
     try:

@@ -20,15 +20,19 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 import re
+import stat
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
+from collections.abc import Iterator
 
 import numpy as np
 
 from ..errors import DataFileError, UserError
-from .validate import check_application
+from .options import ReadOptions
+from .validate import READER_COLUMNS, Preparation, apply_preparation, prepare_application
 
 #: documented columns and their units
 COLUMNS = ("time", "application", "mu", "temperature", "normal_force", "velocity")
@@ -39,6 +43,8 @@ PARQUET_SUFFIXES = (".parquet", ".pq")
 CSV_SUFFIXES = (".csv",)
 BATCH_ROWS = 1 << 16
 CSV_BLOCK_BYTES = 1 << 22
+#: floating-point application ids must be below this to be exact integers
+EXACT_FLOAT_IDS = 2**53
 _NUMBER = r"^\s*[-+]?((\d+\.?\d*)|(\.\d+))([eE][-+]?\d+)?\s*$|^\s*[-+]?(nan|NaN|NAN|inf|Inf|INF)\s*$|^\s*$"
 
 
@@ -62,19 +68,35 @@ def parse_column_mapping(text: str | None) -> dict[str, str]:
 
 
 def _check_mapping(columns: dict[str, str] | None) -> dict[str, str]:
+    if columns is not None and not isinstance(columns, dict):
+        raise UserError(f"column mapping must be a mapping name -> column, got {type(columns).__name__}")
     columns = dict(columns or {})
     unknown = [k for k in columns if k not in COLUMNS]
     if unknown:
         raise UserError(f"column mapping: unknown name {unknown[0]!r} (known: {', '.join(COLUMNS)})")
-    return {name: columns.get(name, name) for name in COLUMNS}
+    bad = [k for k, v in columns.items() if not isinstance(v, str) or not v]
+    if bad:
+        raise UserError(f"column mapping: the column for {bad[0]!r} must be a non-empty name")
+    mapping = {name: columns.get(name, name) for name in COLUMNS}
+    for col, count in Counter(mapping.values()).items():
+        if count > 1:
+            names = [n for n, c in mapping.items() if c == col]
+            raise UserError(f"--columns: file column {col!r} would be read as both {' and '.join(names)} "
+                            f"(each documented name needs its own column; map the other one too)")
+    return mapping
 
 
 @dataclass
 class Application:
     """One brake application: float64 arrays of shape (n,) in the documented units.
 
+    The arrays are the application's *loaded phase* as the reader prepared it (see
+    ``docs/data.md``): unloaded rows before and after are trimmed, missing samples
+    (dropouts, spikes, short non-physical excursions, missing rows) are NaN, time is
+    complete. ``Procedure.applications(analysed=False)`` gives the rows as in the file.
     status is "ok" or "failed"; reason is "" when ok, else the problems found.
-    first_row is the 1-based file row of the first sample.
+    first_row is the 1-based file row of the first sample; ``decisions`` the reader's
+    per-application record (:data:`~modelgen.data.validate.READER_COLUMNS`).
     """
 
     id: int
@@ -87,6 +109,15 @@ class Application:
     status: str = "ok"
     reason: str = ""
     first_row: int = 1
+    decisions: dict = field(default_factory=dict)
+
+    @property
+    def missing(self) -> np.ndarray:
+        """Boolean (n,): samples where any signal is missing (bridged by the analysis)."""
+        out = np.zeros(len(self.time), dtype=bool)
+        for name in ("mu", "temperature", "normal_force", "velocity"):
+            out |= ~np.isfinite(getattr(self, name))
+        return out
 
     @property
     def n_samples(self) -> int:
@@ -123,14 +154,22 @@ class ApplicationSummary:
     min: dict = field(default_factory=dict)
     max: dict = field(default_factory=dict)
     mean_power: float = float("nan")           # mean |F_n v|, W
+    preparation: Preparation | None = None     # the reader's decisions
+
+    def decisions(self) -> dict:
+        """The reader's per-application record (:data:`READER_COLUMNS`)."""
+        if self.preparation is None:
+            return {k: None for k in READER_COLUMNS}
+        return self.preparation.record()
 
     def as_dict(self) -> dict:
         out = {k: getattr(self, k) for k in ("id", "first_row", "n_samples", "rate_hz",
                                               "status", "reason", "t_start", "t_end",
                                               "mean_power")}
-        for stat in ("mean", "min", "max"):
-            for col, value in getattr(self, stat).items():
-                out[f"{col}_{stat}"] = value
+        for stat_name in ("mean", "min", "max"):
+            for col, value in getattr(self, stat_name).items():
+                out[f"{col}_{stat_name}"] = value
+        out.update(self.decisions())
         return out
 
 
@@ -144,21 +183,76 @@ def _file_format(path: Path) -> str:
                         f"(expected .parquet, .pq or .csv)", source=str(path))
 
 
+def _brief(exc: BaseException, limit: int = 160) -> str:
+    """First line of an exception's text, printable and short (for one-line messages)."""
+    text = (str(exc).splitlines() or [type(exc).__name__])[0]
+    text = "".join(c if c.isprintable() else "?" for c in text)
+    return text if len(text) <= limit else text[:limit] + " ..."
+
+
 def _check_readable(path: Path) -> None:
-    if not path.exists():
-        raise DataFileError("no such file", source=str(path))
-    if path.is_dir():
+    """Only an existing, readable, non-empty *regular* file is opened (a FIFO or device
+    named ``.csv`` would block or never end)."""
+    try:
+        info = os.stat(path)
+    except FileNotFoundError:
+        raise DataFileError("no such file", source=str(path)) from None
+    except OSError as exc:
+        raise DataFileError(f"cannot read: {exc.strerror or _brief(exc)}", source=str(path)) from None
+    if stat.S_ISDIR(info.st_mode):
         raise DataFileError("is a directory, not a measurement file", source=str(path))
+    if not stat.S_ISREG(info.st_mode):
+        kind = ("a FIFO (named pipe)" if stat.S_ISFIFO(info.st_mode) else
+                "a device" if stat.S_ISCHR(info.st_mode) or stat.S_ISBLK(info.st_mode) else
+                "a socket" if stat.S_ISSOCK(info.st_mode) else "not a regular file")
+        raise DataFileError(f"is {kind}, not a regular measurement file", source=str(path))
     try:
         with open(path, "rb") as fh:
             fh.read(1)
     except OSError as exc:
-        raise DataFileError(f"cannot read: {exc.strerror or exc}", source=str(path)) from None
-    if path.stat().st_size == 0:
+        raise DataFileError(f"cannot read: {exc.strerror or _brief(exc)}", source=str(path)) from None
+    if info.st_size == 0:
         raise DataFileError("file is empty", source=str(path))
 
 
+_TEXT_BOMS = ((b"\xff\xfe\x00\x00", "UTF-32"), (b"\x00\x00\xfe\xff", "UTF-32"),
+              (b"\xff\xfe", "UTF-16"), (b"\xfe\xff", "UTF-16"))
+
+
+def _check_csv_text(path: Path) -> None:
+    """A CSV file must be UTF-8 (or ASCII) text: refuse UTF-16/32, NUL bytes, a non-UTF-8 header."""
+    with open(path, "rb") as fh:
+        head = fh.read(1 << 16)
+    for bom, name in _TEXT_BOMS:
+        if head.startswith(bom):
+            raise DataFileError(f"encoded as {name} (byte-order mark); save the CSV as UTF-8 text",
+                                source=str(path))
+    if b"\x00" in head:
+        raise DataFileError("holds NUL bytes: not a UTF-8 text file (UTF-16 without byte-order mark, "
+                            "or binary data); save the CSV as UTF-8 text", source=str(path))
+    line = head.split(b"\n", 1)[0]
+    if len(head) == 1 << 16 and b"\n" not in head:
+        return  # a header longer than the probe: the CSV reader decides
+    try:
+        line.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise DataFileError(f"header is not UTF-8 text (byte 0x{line[exc.start]:02x} at position "
+                            f"{exc.start}); save the CSV as UTF-8", source=str(path)) from None
+
+
+def _check_unique(present: list[str], mapping: dict[str, str], path: Path) -> None:
+    """A column the study reads must appear once in the file (else which one is meant?)."""
+    counts = Counter(present)
+    for name in COLUMNS:
+        col = mapping[name]
+        if counts[col] > 1:
+            where = ", ".join(str(i + 1) for i, c in enumerate(present) if c == col)
+            raise DataFileError(f"column {col!r} appears {counts[col]} times (columns {where}); "
+                                f"rename or remove the duplicates", source=str(path))
+
+
 def _missing(mapping: dict[str, str], present: list[str], path: Path) -> None:
+    _check_unique(present, mapping, path)
     for name in COLUMNS:
         col = mapping[name]
         if col not in present:
@@ -177,100 +271,48 @@ def _first_text(values, path: Path, col: str, row0: int = 0) -> None:
     bad = np.flatnonzero(~ok)
     if bad.size:
         k = int(bad[0])
-        raise DataFileError(f"column {col!r} is not numeric: row {row0 + k + 1} holds "
-                            f"{values[k].as_py()!r}", source=str(path))
+        text = values[k].as_py()
+        shown = repr(text if len(text) <= 40 else text[:40] + "...")
+        raise DataFileError(f"column {col!r} is not numeric: row {row0 + k + 1} holds {shown}",
+                            source=str(path))
 
 
-def _parquet_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
+def _ids(values, row0: int, path: Path, col: str) -> np.ndarray:
+    """Application ids of one batch (pyarrow array) as exact int64 (n,); raises naming the row.
+
+    Integer columns (and integer text) are read exactly; floating-point ids must be whole
+    numbers below 2**53, the largest range in which a float holds every integer exactly.
+    """
     import pyarrow as pa
-    import pyarrow.parquet as pq
+    import pyarrow.compute as pc
 
-    try:
-        pf = pq.ParquetFile(path)
-    except (pa.ArrowException, OSError) as exc:
-        raise DataFileError(f"not a readable Parquet file ({str(exc).splitlines()[0]})",
-                            source=str(path)) from None
-    schema = pf.schema_arrow
-    _missing(mapping, schema.names, path)
-    for name in COLUMNS:
-        col = mapping[name]
-        typ = schema.field(col).type
-        if not (pa.types.is_integer(typ) or pa.types.is_floating(typ)):
-            if pa.types.is_string(typ) or pa.types.is_large_string(typ):
-                for batch in pf.iter_batches(batch_size=BATCH_ROWS, columns=[col]):
-                    _first_text(batch.column(0), path, col)
-            raise DataFileError(f"column {col!r} is not numeric (type {typ})", source=str(path))
-    if pf.metadata.num_rows == 0:
-        raise DataFileError("no data rows", source=str(path))
-    cols = [mapping[n] for n in COLUMNS]
-    try:
-        for batch in pf.iter_batches(batch_size=BATCH_ROWS, columns=cols):
-            yield {name: batch.column(cols.index(mapping[name])).to_numpy(zero_copy_only=False)
-                   .astype(np.float64, copy=False) for name in COLUMNS}
-    except (pa.ArrowException, OSError) as exc:
-        raise DataFileError(f"cannot read Parquet data ({str(exc).splitlines()[0]})",
-                            source=str(path)) from None
-
-
-def _csv_reader(path: Path, include: list[str], types: dict):
-    import pyarrow.csv as pcsv
-
-    return pcsv.open_csv(
-        path,
-        read_options=pcsv.ReadOptions(block_size=CSV_BLOCK_BYTES),
-        convert_options=pcsv.ConvertOptions(include_columns=include, column_types=types),
-    )
-
-
-def _csv_text_error(path: Path, cols: list[str], exc: Exception) -> DataFileError:
-    """Find which column and row of a CSV file hold text, for the one-line message."""
-    import pyarrow as pa
-
-    match = re.search(r"column #(\d+)", str(exc))
-    suspects = cols
-    if match:
+    if pa.types.is_string(values.type) or pa.types.is_large_string(values.type):
+        text = pc.utf8_trim_whitespace(values)
         try:
-            header = _csv_reader(path, None, None).schema.names
-            suspects = [header[int(match.group(1))]]
-        except (pa.ArrowException, IndexError):
-            pass
-    for col in suspects:
-        reader = _csv_reader(path, [col], {col: pa.string()})
-        row0 = 0
-        for batch in reader:
-            _first_text(batch.column(0), path, col, row0)
-            row0 += batch.num_rows
-    return DataFileError(f"CSV conversion failed ({str(exc).splitlines()[0]})", source=str(path))
+            values = pc.cast(text, pa.int64())
+        except pa.ArrowInvalid:
+            _first_text(text, path, col, row0)
+            values = pc.cast(text, pa.float64())
+    if values.null_count:
+        k = int(np.flatnonzero(values.is_null().to_numpy(zero_copy_only=False))[0])
+        raise DataFileError(f"application id missing at row {row0 + k + 1}", source=str(path))
+    if pa.types.is_integer(values.type):
+        if values.type == pa.uint64() and len(values) and pc.max(values).as_py() > np.iinfo(np.int64).max:
+            k = int(np.argmax(values.to_numpy() > np.iinfo(np.int64).max))
+            raise DataFileError(f"application id {values[k].as_py()} at row {row0 + k + 1} is too large "
+                                f"(ids are integers below 2**63)", source=str(path))
+        ids = values.to_numpy(zero_copy_only=False).astype(np.int64)
+    else:
+        ids = _float_ids(values.to_numpy(zero_copy_only=False).astype(np.float64), row0, path)
+    low = ids < 1
+    if low.any():
+        k = int(np.flatnonzero(low)[0])
+        raise DataFileError(f"application id {int(ids[k])} at row {row0 + k + 1} "
+                            f"(ids are integers >= 1)", source=str(path))
+    return ids
 
 
-def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
-    import pyarrow as pa
-
-    try:
-        header = _csv_reader(path, None, None).schema.names
-    except (pa.ArrowException, OSError) as exc:
-        raise DataFileError(f"not a readable CSV file ({str(exc).splitlines()[0]})",
-                            source=str(path)) from None
-    _missing(mapping, header, path)
-    cols = [mapping[n] for n in COLUMNS]
-    types = {c: pa.float64() for c in cols}
-    n_rows = 0
-    try:
-        reader = _csv_reader(path, cols, types)
-        for batch in reader:
-            n_rows += batch.num_rows
-            yield {name: batch.column(cols.index(mapping[name])).to_numpy(zero_copy_only=False)
-                   .astype(np.float64, copy=False) for name in COLUMNS}
-    except pa.ArrowInvalid as exc:
-        if "conversion error" in str(exc):
-            raise _csv_text_error(path, cols, exc) from None
-        raise DataFileError(f"not a readable CSV file ({str(exc).splitlines()[0]})",
-                            source=str(path)) from None
-    if n_rows == 0:
-        raise DataFileError("no data rows", source=str(path))
-
-
-def _check_ids(ids: np.ndarray, row0: int, path: Path) -> None:
+def _float_ids(ids: np.ndarray, row0: int, path: Path) -> np.ndarray:
     bad = ~np.isfinite(ids)
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
@@ -280,11 +322,122 @@ def _check_ids(ids: np.ndarray, row0: int, path: Path) -> None:
         k = int(np.flatnonzero(frac)[0])
         raise DataFileError(f"application id {ids[k]:g} at row {row0 + k + 1} is not an integer",
                             source=str(path))
-    low = ids < 1
-    if low.any():
-        k = int(np.flatnonzero(low)[0])
-        raise DataFileError(f"application id {int(ids[k])} at row {row0 + k + 1} "
-                            f"(ids are integers >= 1)", source=str(path))
+    big = np.abs(ids) >= EXACT_FLOAT_IDS
+    if big.any():
+        k = int(np.flatnonzero(big)[0])
+        raise DataFileError(f"application id {ids[k]:.17g} at row {row0 + k + 1} cannot be read exactly: "
+                            f"floating-point ids must be below 2**53 (store ids as integers)",
+                            source=str(path))
+    return ids.astype(np.int64)
+
+
+def _numeric(batch_column) -> np.ndarray:
+    return batch_column.to_numpy(zero_copy_only=False).astype(np.float64, copy=False)
+
+
+def _check_parquet_types(pf, mapping: dict[str, str], path: Path) -> None:
+    import pyarrow as pa
+
+    schema = pf.schema_arrow
+    for name in COLUMNS:
+        col = mapping[name]
+        typ = schema.field(col).type
+        if pa.types.is_integer(typ) or pa.types.is_floating(typ):
+            continue
+        if pa.types.is_string(typ) or pa.types.is_large_string(typ):
+            row0 = 0
+            for batch in pf.iter_batches(batch_size=BATCH_ROWS, columns=[col]):
+                _first_text(batch.column(0), path, col, row0)
+                row0 += batch.num_rows
+        raise DataFileError(f"column {col!r} is not numeric (type {typ})", source=str(path))
+
+
+def _parquet_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    try:
+        pf = pq.ParquetFile(path)
+        schema = pf.schema_arrow
+    except (pa.ArrowException, OSError) as exc:
+        raise DataFileError(f"not a readable Parquet file ({_brief(exc)})", source=str(path)) from None
+    _missing(mapping, schema.names, path)
+    try:
+        _check_parquet_types(pf, mapping, path)
+        if pf.metadata.num_rows == 0:
+            raise DataFileError("no data rows", source=str(path))
+        cols = [mapping[n] for n in COLUMNS]
+        for batch in pf.iter_batches(batch_size=BATCH_ROWS, columns=cols):
+            out = {name: _numeric(batch.column(cols.index(mapping[name]))) for name in SIGNALS}
+            out["application"] = batch.column(cols.index(mapping["application"]))
+            yield out
+    except (pa.ArrowException, OSError) as exc:
+        raise DataFileError(f"cannot read Parquet data ({_brief(exc)})", source=str(path)) from None
+
+
+def _csv_reader(path: Path, include: list[str] | None, types: dict | None):
+    import pyarrow.csv as pcsv
+
+    return pcsv.open_csv(
+        path,
+        read_options=pcsv.ReadOptions(block_size=CSV_BLOCK_BYTES),
+        convert_options=pcsv.ConvertOptions(include_columns=include, column_types=types,
+                                            strings_can_be_null=True),
+    )
+
+
+def _csv_text_error(path: Path, cols: list[str], exc: Exception) -> DataFileError:
+    """Find which column and row of a CSV file hold text, for the one-line message."""
+    import pyarrow as pa
+
+    match = re.search(r"column #(\d+)", str(exc))
+    suspects = cols
+    try:
+        if match:
+            header = _csv_reader(path, None, None).schema.names
+            suspects = [header[int(match.group(1))]]
+    except (pa.ArrowException, IndexError, UnicodeDecodeError):
+        pass
+    try:
+        for col in suspects:
+            reader = _csv_reader(path, [col], {col: pa.string()})
+            row0 = 0
+            for batch in reader:
+                _first_text(batch.column(0), path, col, row0)
+                row0 += batch.num_rows
+    except (pa.ArrowException, UnicodeDecodeError) as inner:
+        return DataFileError(f"CSV conversion failed ({_brief(inner)})", source=str(path))
+    return DataFileError(f"CSV conversion failed ({_brief(exc)})", source=str(path))
+
+
+def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
+    import pyarrow as pa
+
+    _check_csv_text(path)
+    try:
+        header = _csv_reader(path, None, None).schema.names
+    except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
+        raise DataFileError(f"not a readable CSV file ({_brief(exc)})", source=str(path)) from None
+    _missing(mapping, header, path)
+    cols = [mapping[n] for n in COLUMNS]
+    types = {c: pa.float64() for c in cols}
+    types[mapping["application"]] = pa.string()
+    n_rows = 0
+    try:
+        reader = _csv_reader(path, cols, types)
+        for batch in reader:
+            n_rows += batch.num_rows
+            out = {name: _numeric(batch.column(cols.index(mapping[name]))) for name in SIGNALS}
+            out["application"] = batch.column(cols.index(mapping["application"]))
+            yield out
+    except pa.ArrowInvalid as exc:
+        if "conversion error" in str(exc):
+            raise _csv_text_error(path, cols, exc) from None
+        raise DataFileError(f"not a readable CSV file ({_brief(exc)})", source=str(path)) from None
+    except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
+        raise DataFileError(f"not a readable CSV file ({_brief(exc)})", source=str(path)) from None
+    if n_rows == 0:
+        raise DataFileError("no data rows", source=str(path))
 
 
 def iter_runs(path: Path, fmt: str, mapping: dict[str, str]) -> Iterator[tuple[int, dict, int]]:
@@ -298,8 +451,7 @@ def iter_runs(path: Path, fmt: str, mapping: dict[str, str]) -> Iterator[tuple[i
     seen: set[int] = set()
     row0 = 0
     for batch in batches:
-        ids = batch["application"]
-        _check_ids(ids, row0, path)
+        ids = _ids(batch["application"], row0, path, mapping["application"])
         cuts = np.flatnonzero(ids[1:] != ids[:-1]) + 1
         bounds = [0, *cuts.tolist(), len(ids)]
         for lo, hi in zip(bounds[:-1], bounds[1:]):
@@ -328,22 +480,45 @@ def _concat(parts: list[dict]) -> dict:
     return {name: np.concatenate([p[name] for p in parts]) for name in SIGNALS}
 
 
-def _summarise(app_id: int, arrays: dict, first_row: int) -> ApplicationSummary:
-    status, reason, rate = check_application(arrays, first_row)
-    time = arrays["time"]
-    finite = {k: v[np.isfinite(v)] for k, v in arrays.items()}
+def _summarise(app_id: int, arrays: dict, first_row: int, options: ReadOptions) -> ApplicationSummary:
+    """Prepare one application (:mod:`.validate`) and keep its decisions and statistics of
+    the analysed samples (missing ones excluded)."""
+    prep = prepare_application(arrays, first_row, options)
+    data = apply_preparation(arrays, prep)
+    finite = {k: v[np.isfinite(v)] for k, v in data.items()}
     stat = lambda f, v: float(f(v)) if v.size else float("nan")  # noqa: E731
-    power = np.abs(arrays["normal_force"] * arrays["velocity"])
+    power = np.abs(data["normal_force"] * data["velocity"])
     power = power[np.isfinite(power)]
     return ApplicationSummary(
-        id=app_id, first_row=first_row, n_samples=len(time), rate_hz=rate,
-        status=status, reason=reason,
+        id=app_id, first_row=first_row, n_samples=len(arrays["time"]), rate_hz=prep.rate_hz,
+        status=prep.status, reason=prep.reason,
         t_start=stat(np.min, finite["time"]), t_end=stat(np.max, finite["time"]),
         mean={k: stat(np.mean, v) for k, v in finite.items() if k != "time"},
         min={k: stat(np.min, v) for k, v in finite.items() if k != "time"},
         max={k: stat(np.max, v) for k, v in finite.items() if k != "time"},
-        mean_power=stat(np.mean, power),
+        mean_power=stat(np.mean, power), preparation=prep,
     )
+
+
+def _skipped_ids(ids: np.ndarray, shown: int = 10) -> tuple[int, list[int]]:
+    """(number of ids skipped between the first and last, the first ``shown`` of them);
+    never materialises the range (ids may run to 10**12 and beyond)."""
+    if ids.size < 2:
+        return 0, []
+    gaps = np.diff(ids) - 1
+    first: list[int] = []
+    for k in np.flatnonzero(gaps > 0):
+        first.extend(range(int(ids[k]) + 1, int(ids[k]) + 1 + min(int(gaps[k]), shown - len(first))))
+        if len(first) >= shown:
+            break
+    return int(gaps.sum()), first
+
+
+def _spread(values) -> dict | None:
+    values = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=np.float64)
+    if not values.size:
+        return None
+    return {"min": float(values.min()), "median": float(np.median(values)), "max": float(values.max())}
 
 
 class Procedure:
@@ -351,16 +526,18 @@ class Procedure:
 
     ``index`` lists one :class:`ApplicationSummary` per application in id order;
     ``applications()`` streams the samples. ``columns`` maps documented names to the
-    file's column names.
+    file's column names; ``options`` (:class:`~modelgen.data.options.ReadOptions`) says
+    how each application is prepared (contact phase, missing samples, offsets).
     """
 
-    def __init__(self, path, columns: dict[str, str] | None = None):
+    def __init__(self, path, columns: dict[str, str] | None = None, options: ReadOptions | None = None):
         self.path = Path(path)
         self.columns = _check_mapping(columns)
+        self.options = ReadOptions.coerce(options)
         self.format = _file_format(self.path)
         _check_readable(self.path)
         self.index: list[ApplicationSummary] = [
-            _summarise(app_id, arrays, first_row)
+            _summarise(app_id, arrays, first_row, self.options)
             for app_id, arrays, first_row in iter_runs(self.path, self.format, self.columns)
         ]
         self._sha256: str | None = None
@@ -382,30 +559,63 @@ class Procedure:
             self._sha256 = h.hexdigest()
         return self._sha256
 
-    def applications(self) -> Iterator[Application]:
-        """Yield each application in id order, failed ones included (with their reason)."""
+    @property
+    def n_ok(self) -> int:
+        return sum(a.status == "ok" for a in self.index)
+
+    def require_usable(self) -> None:
+        """Raise the one-line ``no usable application out of N (reasons: ...)`` error
+        (:class:`~modelgen.errors.DataFileError`, exit 2) when no application is ok."""
+        if not self.n_ok:
+            from .reasons import no_usable
+
+            raise no_usable(len(self.index), [a.reason for a in self.index], source=str(self.path))
+
+    def applications(self, analysed: bool = True) -> Iterator[Application]:
+        """Yield each application in id order, failed ones included (with their reason).
+
+        ``analysed`` (default): the loaded phase as prepared (missing samples NaN, time
+        complete, offset subtracted if asked); ``False``: every row as in the file.
+        """
         for summary, (app_id, arrays, first_row) in zip(
                 self.index, iter_runs(self.path, self.format, self.columns)):
+            data = apply_preparation(arrays, summary.preparation) if analysed else arrays
             yield Application(id=app_id, rate_hz=summary.rate_hz, status=summary.status,
-                              reason=summary.reason, first_row=first_row, **arrays)
+                              reason=summary.reason, first_row=first_row,
+                              decisions=summary.decisions(), **data)
 
-    def info(self) -> dict:
-        """Summary: counts, sampling rate, durations, value ranges, problems found."""
+    def preparation(self) -> dict:
+        """What the reader did over all applications: settings, totals, offsets, notes."""
+        records = [a.decisions() for a in self.index if a.preparation is not None]
+        total = {k: int(sum(r[k] for r in records)) for k in
+                 ("n_rows", "n_analysed", "trimmed_before", "trimmed_after", "n_bridged", "n_nonfinite",
+                  "n_spikes", "n_excursions", "n_rows_inserted", "n_time_filled")}
+        offsets = [r["force_offset_n"] for r in records]
+        applied = [r["force_offset_applied_n"] for r in records if r["force_offset_applied_n"]]
+        notes = Counter(n for r in records for n in r["reader_notes"].split("; ") if n)
+        return {
+            "options": self.options.describe(),
+            **total,
+            "applications_trimmed": sum(1 for r in records if r["trimmed_before"] or r["trimmed_after"]),
+            "applications_bridged": sum(1 for r in records if r["n_bridged"]),
+            "force_offset_n": ({**_spread(offsets), "n_estimated": sum(1 for v in offsets if math.isfinite(v))}
+                               if _spread(offsets) else None),
+            "force_offset_policy": self.options.force_offset,
+            "force_offset_applied": {"n_applications": len(applied), **(_spread(applied) or {})},
+            "notes": dict(notes.most_common(10)),
+        }
+
+    def info(self, per_application: bool = False) -> dict:
+        """Summary: counts, sampling rate, durations, value ranges (of the analysed samples),
+        the reader's preparation, problems found; ``per_application`` adds one record per
+        application (id, rows, status, reason and :data:`READER_COLUMNS`)."""
         idx = self.index
         ok = [a for a in idx if a.status == "ok"]
-        rates = np.array([a.rate_hz for a in idx if math.isfinite(a.rate_hz)])
-        durations = np.array([a.n_samples / a.rate_hz for a in idx
-                              if math.isfinite(a.rate_hz) and a.rate_hz > 0])
-        ids = [a.id for a in idx]
-        skipped = sorted(set(range(ids[0], ids[-1] + 1)) - set(ids)) if ids else []
-
-        def spread(values):
-            values = np.asarray([v for v in values if math.isfinite(v)])
-            if not values.size:
-                return None
-            return {"min": float(values.min()), "median": float(np.median(values)),
-                    "max": float(values.max())}
-
+        rates = [a.rate_hz for a in idx]
+        durations = [a.decisions()["n_analysed"] / a.rate_hz for a in idx
+                     if math.isfinite(a.rate_hz) and a.rate_hz > 0]
+        ids = np.array([a.id for a in idx], dtype=np.int64)
+        n_skipped, skipped = _skipped_ids(ids)
         ranges = {}
         for col in ("time", "mu", "temperature", "normal_force", "velocity"):
             lo = [a.t_start if col == "time" else a.min.get(col, math.nan) for a in idx]
@@ -417,11 +627,13 @@ class Procedure:
         mean_mu = mean_mu[np.isfinite(mean_mu)]
         problems = [f"application {a.id} (row {a.first_row}): {a.reason}"
                     for a in idx if a.status != "ok"]
-        if skipped:
-            shown = ", ".join(map(str, skipped[:10])) + (" ..." if len(skipped) > 10 else "")
+        if n_skipped:
+            shown = ", ".join(map(str, skipped)) + (f" ... ({n_skipped} in total)" if n_skipped > len(skipped) else "")
             problems.append(f"application ids skipped: {shown}")
         power = [a.mean_power for a in ok if math.isfinite(a.mean_power)]
-        return {
+        from .reasons import reason_counts
+
+        out = {
             "path": str(self.path),
             "format": self.format,
             "columns": {k: v for k, v in self.columns.items() if k != v},
@@ -429,21 +641,31 @@ class Procedure:
             "n_ok": len(ok),
             "n_failed": len(idx) - len(ok),
             "n_samples": int(sum(a.n_samples for a in idx)),
-            "rate_hz": spread(rates),
-            "duration_s": spread(durations),
+            "rate_hz": _spread(rates),
+            "duration_s": _spread(durations),
             "ranges": ranges,
             "mean_mu": ({"mean": float(mean_mu.mean()), "std": float(mean_mu.std()),
                          "min": float(mean_mu.min()), "max": float(mean_mu.max())}
                         if mean_mu.size else None),
             "reference_power_w": float(np.median(power)) if power else None,
+            "preparation": self.preparation(),
+            "failure_reasons": dict(reason_counts(a.reason for a in idx if a.status != "ok")),
             "problems": problems,
         }
+        if per_application:
+            out["applications"] = [{"id": a.id, "first_row": a.first_row, "status": a.status,
+                                    "reason": a.reason, "rate_hz": a.rate_hz, **a.decisions()} for a in idx]
+        return out
 
 
-def open_procedure(path, columns: dict[str, str] | None = None) -> Procedure:
+def open_procedure(path, columns: dict[str, str] | None = None, options: ReadOptions | dict | None = None,
+                   **settings) -> Procedure:
     """Open and validate a measurement file (Parquet or CSV).
 
     columns: optional {documented name: column name in the file}, e.g. {"mu": "COF"}.
+    options: a :class:`~modelgen.data.options.ReadOptions` or a mapping of its fields;
+    keywords override single settings, e.g. ``open_procedure(path, contact=0.1,
+    max_gap=0.2, force_offset="auto")``.
     Raises DataFileError (one line naming the file and column/row) for file-level problems.
     """
-    return Procedure(path, columns)
+    return Procedure(path, columns, ReadOptions.coerce(options, **settings))

@@ -21,14 +21,22 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import UserError
+
 #: exponent of s in each law parameter's model value: p_model = p * s**k
 SCALE_EXPONENT = {"alpha": -1, "beta": 1, "gamma": 1, "delta": 0, "epsilon": -1, "T0": 0}
 
 
 def scale_factor(r_ref_model: float, p_ref: float) -> float:
-    """s = r_ref_model / P_ref (model |r| per W of tribometer friction power)."""
-    if not (p_ref > 0 and r_ref_model > 0):
-        raise ValueError(f"reference powers must be positive (model {r_ref_model}, tribometer {p_ref})")
+    """s = r_ref_model / P_ref (model |r| per W of tribometer friction power).
+
+    Raises :class:`~modelgen.errors.UserError` (one line, exit 2) unless both are positive
+    finite numbers (a procedure without friction power, a model without normal force).
+    """
+    if not (np.isfinite(p_ref) and np.isfinite(r_ref_model) and p_ref > 0 and r_ref_model > 0):
+        raise UserError(f"no scale factor from tribometer to model friction power: the reference powers "
+                        f"must be positive (model |F_n v_belt| = {r_ref_model:.6g}, procedure P_ref = "
+                        f"{p_ref:.6g} W)")
     return float(r_ref_model) / float(p_ref)
 
 
@@ -58,6 +66,9 @@ def reference_power(procedure_or_truth) -> float:
     Accepts a :class:`~modelgen.data.read.Procedure` (failed applications excluded), a
     ground-truth dict from :func:`~modelgen.data.synth.read_truth` (mean of the
     noise-free power), a path to either file, or an array of per-application mean powers.
+    A procedure without a usable application raises the one-line ``no usable application
+    out of N (reasons: ...)`` :class:`~modelgen.errors.DataFileError`; no finite power at
+    all a :class:`~modelgen.errors.UserError`.
     """
     from .read import Procedure, open_procedure
 
@@ -70,6 +81,7 @@ def reference_power(procedure_or_truth) -> float:
         else:
             obj = open_procedure(path)
     if isinstance(obj, Procedure):
+        obj.require_usable()
         values = [a.mean_power for a in obj.index if a.status == "ok"]
     elif isinstance(obj, dict):
         values = obj["mean_power"]
@@ -78,5 +90,5 @@ def reference_power(procedure_or_truth) -> float:
     values = np.asarray(values, dtype=float)
     values = values[np.isfinite(values)]
     if not values.size:
-        raise ValueError("no application with a finite mean power")
+        raise UserError("no reference power: no application has a finite mean friction power |F_n v|")
     return float(np.median(values))

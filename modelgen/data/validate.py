@@ -1,4 +1,23 @@
-"""Checks inside one application: finite values, uniform time, physical plausibility.
+"""Preparing one application: loaded phase, time grid, offset, missing samples, checks.
+
+:func:`prepare_application` decides, for one application's rows, what is analysed and
+records every decision in a :class:`Preparation`; :func:`apply_preparation` turns the
+rows into the analysed arrays. The order (documented in ``docs/data.md``):
+
+1. fewer than :data:`MIN_SAMPLES` rows: failed;
+2. the loaded phase from the normal force (:mod:`.contact`); rows before and after it
+   are trimmed and counted, and so are rows with a non-finite value at its two ends
+   (nothing is extrapolated);
+3. the normal-force offset is estimated from the unloaded rows and, if asked, subtracted;
+4. the time axis (:mod:`.timegrid`): order, uniform grid, missing rows inserted as
+   missing samples, missing time stamps taken from the grid;
+5. per signal: NaN/inf values are missing; non-physical values (F_n < 0, mu outside
+   [0, 2], temperature below absolute zero) in runs of at most ``max_excursion``
+   samples are missing, longer runs fail the application; spikes (:mod:`.spikes`) are
+   missing;
+6. a run of missing rows longer than ``max_gap`` seconds fails the application; shorter
+   runs are bridged by the analysis (zero fidelity weight, excluded from regressions,
+   means and bands) and counted.
 
 A problem found here never raises: the application is marked ``failed`` with a reason
 naming the column, the file row and the time, and it stays in every output table.
@@ -7,128 +26,289 @@ File-level problems (columns, types, application ids) are checked in :mod:`.read
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
-#: fewer samples than this and an application cannot be fitted
+from .contact import Phase, force_offset, loaded_phase
+from .options import ReadOptions
+from .spikes import spikes
+from .timegrid import GAP_FACTOR, GRID_TOLERANCE, TimeFrame, sampling_step, time_frame, where
+
+__all__ = ["MIN_SAMPLES", "GAP_FACTOR", "GRID_TOLERANCE", "MU_RANGE", "ABSOLUTE_ZERO_C",
+           "Preparation", "prepare_application", "apply_preparation", "READER_COLUMNS"]
+
+#: fewer samples than this (rows, and samples in the loaded phase) and an application
+#: cannot be fitted
 MIN_SAMPLES = 100
-#: a time step longer than this many median steps is a gap
-GAP_FACTOR = 1.5
-#: sample times may deviate from the fitted uniform grid by this fraction of a step
-#: (covers time stamps rounded to a resolution of up to half a step)
-GRID_TOLERANCE = 0.25
 #: physically possible coefficient of friction
 MU_RANGE = (0.0, 2.0)
 #: absolute zero, °C
 ABSOLUTE_ZERO_C = -273.15
 
 SIGNALS = ("time", "mu", "temperature", "normal_force", "velocity")
+VALUES = ("mu", "temperature", "normal_force", "velocity")
+_PHYSICAL = {
+    "normal_force": (lambda v: v < 0, "negative normal force"),
+    "mu": (lambda v: (v < MU_RANGE[0]) | (v > MU_RANGE[1]), f"mu outside [{MU_RANGE[0]:g}, {MU_RANGE[1]:g}]"),
+    "temperature": (lambda v: v < ABSOLUTE_ZERO_C, "temperature below absolute zero"),
+}
+
+#: per-application columns of every output table (applications.csv, parameters.csv, data info)
+READER_COLUMNS = ("n_rows", "n_analysed", "trimmed_before", "trimmed_after", "n_bridged",
+                  "n_nonfinite", "n_spikes", "n_excursions", "n_rows_inserted", "n_time_filled",
+                  "contact_threshold_n", "force_plateau_n", "force_offset_n", "force_offset_applied_n",
+                  "reader_notes")
 
 
-def _where(first_row: int, k: int, time: np.ndarray) -> str:
-    t = time[k] if np.isfinite(time[k]) else float("nan")
-    return f"row {first_row + k} (t={t:.6g} s)"
+@dataclass
+class Preparation:
+    """Every decision the reader made about one application (no sample arrays).
 
-
-def _nonfinite(name: str, values: np.ndarray, first_row: int, time: np.ndarray) -> str | None:
-    bad = ~np.isfinite(values)
-    if not bad.any():
-        return None
-    idx = np.flatnonzero(bad)
-    k = idx[0]
-    run_end = k
-    while run_end + 1 < len(values) and bad[run_end + 1]:
-        run_end += 1
-    return (f"NaN/inf in {name}: {len(idx)} sample(s), first run of {run_end - k + 1} "
-            f"from {_where(first_row, k, time)}")
-
-
-def sampling_step(time: np.ndarray) -> float:
-    """Median sampling step of a time vector (n,), s; NaN when fewer than 2 samples."""
-    if len(time) < 2:
-        return float("nan")
-    return float(np.median(np.diff(time)))
-
-
-def grid_deviation(time: np.ndarray) -> tuple[int, float, float]:
-    """Least-squares uniform grid t0 + k*h through time (n,): (index of the largest
-    deviation, that deviation in s, fitted step h in s)."""
-    k = np.arange(len(time), dtype=np.float64)
-    h, t0 = np.polyfit(k, time - time[0], 1)
-    resid = np.abs(time - time[0] - t0 - h * k)
-    i = int(np.argmax(resid))
-    return i, float(resid[i]), float(h)
-
-
-def _time_problems(time: np.ndarray, first_row: int) -> list[str]:
-    dt = np.diff(time)
-    problems = []
-    back = np.flatnonzero(dt < 0)
-    if back.size:
-        k = back[0] + 1
-        problems.append(f"time runs backwards at {_where(first_row, k, time)}: "
-                        f"{time[k - 1]:.6g} s -> {time[k]:.6g} s ({back.size} time(s))")
-    same = np.flatnonzero(dt == 0)
-    if same.size:
-        k = same[0] + 1
-        problems.append(f"time stamp repeated at {_where(first_row, k, time)} ({same.size} time(s))")
-    h = sampling_step(time)
-    if not h > 0:
-        return problems
-    gaps = np.flatnonzero(dt > GAP_FACTOR * h)
-    if gaps.size:
-        k = gaps[0] + 1
-        problems.append(f"gap of {dt[gaps[0]]:.6g} s (sampling step {h:.6g} s) before "
-                        f"{_where(first_row, k, time)} ({gaps.size} gap(s))")
-    if not problems:
-        k, dev, h_fit = grid_deviation(time)
-        if dev > GRID_TOLERANCE * h_fit:
-            problems.append(f"sampling not uniform: sample times off the uniform grid by "
-                            f"{dev:.3g} s ({dev / h_fit:.2g} steps) at {_where(first_row, k, time)}")
-    return problems
-
-
-def _range_problems(arrays: dict, first_row: int) -> list[str]:
-    time = arrays["time"]
-    problems = []
-    checks = (
-        ("normal_force", lambda v: v < 0, "negative normal force"),
-        ("mu", lambda v: (v < MU_RANGE[0]) | (v > MU_RANGE[1]),
-         f"mu outside [{MU_RANGE[0]:g}, {MU_RANGE[1]:g}]"),
-        ("temperature", lambda v: v < ABSOLUTE_ZERO_C, "temperature below absolute zero"),
-    )
-    for name, test, label in checks:
-        values = arrays[name]
-        bad = np.flatnonzero(test(values))
-        if bad.size:
-            k = bad[0]
-            problems.append(f"{label}: {values[k]:.6g} at {_where(first_row, k, time)} "
-                            f"({bad.size} sample(s))")
-    return problems
-
-
-def check_application(arrays: dict, first_row: int) -> tuple[str, str, float]:
-    """Validate one application.
-
-    arrays: column name -> float64 (n,) for :data:`SIGNALS`; first_row: 1-based file row
-    of its first sample. Returns (status "ok" | "failed", reason ("" if ok; problems
-    joined by "; "), sampling rate in Hz (NaN if it cannot be determined)).
+    Rows ``[start, stop)`` (0-based within the application) are the analysed phase;
+    ``inserted_at``/``inserted_count`` missing rows inserted (phase-row positions);
+    ``grid`` (t0, h) in s; ``flagged``: signal -> indices (analysed frame) set missing
+    (spikes, short non-physical excursions). Counts are samples (values of one signal)
+    except ``n_bridged`` (analysed rows with any missing value), ``n_rows_inserted`` and
+    ``n_time_filled``. Forces in N.
     """
-    time = arrays["time"]
-    n = len(time)
-    problems = []
-    if n < MIN_SAMPLES:
-        problems.append(f"too short: {n} sample(s), need at least {MIN_SAMPLES}")
+
+    n_rows: int
+    status: str = "ok"
+    reason: str = ""
+    rate_hz: float = float("nan")
+    start: int = 0
+    stop: int = 0
+    plateau_n: float = float("nan")
+    threshold_n: float = float("nan")
+    force_offset_n: float = float("nan")
+    force_offset_applied_n: float = 0.0
+    grid: tuple | None = None
+    inserted_at: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    inserted_count: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    flagged: dict = field(default_factory=dict)
+    n_nonfinite: int = 0
+    n_spikes: int = 0
+    n_excursions: int = 0
+    n_time_filled: int = 0
+    n_bridged: int = 0
+    notes: list = field(default_factory=list)
+
+    @property
+    def n_rows_inserted(self) -> int:
+        return int(self.inserted_count.sum())
+
+    @property
+    def n_analysed(self) -> int:
+        return self.stop - self.start + self.n_rows_inserted
+
+    def fail(self, problems: list[str], rate: float = float("nan")) -> Preparation:
+        self.status, self.reason = "failed", "; ".join(problems)
+        if not np.isfinite(self.rate_hz):
+            self.rate_hz = rate
+        self.inserted_at = self.inserted_at[:0]
+        self.inserted_count = self.inserted_count[:0]
+        self.flagged = {}
+        self.n_bridged = 0   # a failed application is not analysed: nothing is bridged
+        return self
+
+    def record(self) -> dict:
+        """The :data:`READER_COLUMNS` of this application."""
+        values = {"n_rows": self.n_rows, "n_analysed": self.n_analysed, "trimmed_before": self.start,
+                  "trimmed_after": self.n_rows - self.stop, "n_bridged": self.n_bridged,
+                  "n_nonfinite": self.n_nonfinite, "n_spikes": self.n_spikes,
+                  "n_excursions": self.n_excursions, "n_rows_inserted": self.n_rows_inserted,
+                  "n_time_filled": self.n_time_filled, "contact_threshold_n": self.threshold_n,
+                  "force_plateau_n": self.plateau_n, "force_offset_n": self.force_offset_n,
+                  "force_offset_applied_n": self.force_offset_applied_n,
+                  "reader_notes": "; ".join(self.notes)}
+        return {k: values[k] for k in READER_COLUMNS}
+
+
+def _rate(h: float) -> float:
+    return 1.0 / h if h > 0 else float("nan")
+
+
+def _trim_missing_ends(arrays: dict, start: int, stop: int) -> tuple[int, int]:
+    """Shrink ``[start, stop)`` past rows holding a non-finite value in any signal."""
+    ok = np.ones(stop - start, dtype=bool)
     for name in SIGNALS:
-        msg = _nonfinite(name, arrays[name], first_row, time)
-        if msg:
-            problems.append(msg)
-    finite_time = bool(np.isfinite(time).all())
-    if finite_time and n >= 2:
-        problems += _time_problems(time, first_row)
-    problems += _range_problems(arrays, first_row)
-    if not problems and n >= 2:
-        h = grid_deviation(time)[2]   # clean: the fitted step, robust to rounded stamps
-    else:
-        h = sampling_step(time[np.isfinite(time)])
-    rate = 1.0 / h if h > 0 else float("nan")
-    return ("failed" if problems else "ok"), "; ".join(problems), rate
+        ok &= np.isfinite(arrays[name][start:stop])
+    good = np.flatnonzero(ok)
+    if not good.size:
+        return start, start
+    return start + int(good[0]), start + int(good[-1]) + 1
+
+
+def _offset(prep: Preparation, force: np.ndarray, phase: Phase, opts: ReadOptions) -> None:
+    unloaded = np.concatenate([force[:phase.start], force[phase.stop:]])
+    prep.force_offset_n = force_offset(unloaded)
+    if opts.force_offset == "auto":
+        if np.isfinite(prep.force_offset_n):
+            prep.force_offset_applied_n = prep.force_offset_n
+            prep.notes.append(f"normal-force offset {prep.force_offset_n:.4g} N subtracted (auto)")
+        else:
+            prep.notes.append("normal-force offset not estimated (fewer than 10 unloaded samples): "
+                              "nothing subtracted")
+    elif opts.force_offset != "none":
+        prep.force_offset_applied_n = float(opts.force_offset)
+        prep.notes.append(f"normal-force offset {prep.force_offset_applied_n:.4g} N subtracted (given)")
+
+
+def apply_preparation(arrays: dict, prep: Preparation) -> dict:
+    """The analysed arrays: column -> float64 (m,) (owned copies), missing samples NaN."""
+    out = {k: np.array(arrays[k][prep.start:prep.stop], dtype=np.float64) for k in SIGNALS}
+    if prep.inserted_count.size:
+        at = np.repeat(prep.inserted_at, prep.inserted_count)
+        out = {k: np.insert(v, at, np.nan) for k, v in out.items()}
+    if prep.grid is not None and not np.isfinite(out["time"]).all():
+        t0, h = prep.grid
+        grid = t0 + h * np.arange(out["time"].size)
+        out["time"] = np.where(np.isfinite(out["time"]), out["time"], grid)
+    if prep.force_offset_applied_n:
+        out["normal_force"] -= prep.force_offset_applied_n
+    for name in VALUES:
+        values = out[name]
+        values[np.isinf(values)] = np.nan
+    for name, idx in prep.flagged.items():
+        out[name][idx] = np.nan
+    return out
+
+
+def _file_rows(prep: Preparation, first_row: int, frame: TimeFrame) -> np.ndarray:
+    rows = first_row + prep.start + np.arange(prep.stop - prep.start, dtype=np.int64)
+    if frame.inserted_count.size:
+        at = np.repeat(frame.inserted_at, frame.inserted_count)
+        rows = np.insert(rows, at, rows[at])
+    return rows
+
+
+def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    edges = np.diff(np.concatenate([[0], mask.view(np.int8), [0]]))
+    return np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+
+
+def _excursions(name: str, values: np.ndarray, rows, time, opts: ReadOptions):
+    """(mask of short non-physical runs, problem text or None) for one signal."""
+    test, label = _PHYSICAL[name]
+    with np.errstate(invalid="ignore"):
+        bad = test(values) & np.isfinite(values)
+    if not bad.any():
+        return bad, None
+    starts, ends = _runs(bad)
+    lengths = ends - starts
+    long = np.flatnonzero(lengths > opts.max_excursion)
+    if not long.size:
+        return bad, None
+    k = int(starts[long[0]])
+    return bad, (f"{label}: {values[k]:.6g} at {where(rows, time, k)} ({int(lengths[long].max())} consecutive "
+                 f"sample(s), more than {opts.max_excursion}; {int(bad.sum())} sample(s) in total)")
+
+
+def _missing_values(prep: Preparation, analysed: dict, rows, opts: ReadOptions) -> list[str]:
+    """Flag non-physical excursions and spikes per signal; count them. Returns problems."""
+    problems = []
+    real = _real_rows(prep, analysed["time"].size)
+    time = analysed["time"]
+    for name in VALUES:
+        values = analysed[name]
+        prep.n_nonfinite += int(np.count_nonzero(~np.isfinite(values) & real))
+        flagged = np.zeros(values.size, dtype=bool)
+        if name in _PHYSICAL:
+            flagged, problem = _excursions(name, values, rows, time, opts)
+            if problem:
+                problems.append(problem)
+                continue
+            prep.n_excursions += int(flagged.sum())
+        hits = spikes(np.where(flagged, np.nan, values), opts.spike_half_width, opts.spike_sigmas)
+        prep.n_spikes += int(hits.sum())
+        flagged |= hits
+        if flagged.any():
+            prep.flagged[name] = np.flatnonzero(flagged)
+    return problems
+
+
+def _causes(prep: Preparation, analysed: dict, real: np.ndarray, lo: int, hi: int) -> str:
+    """What makes rows ``[lo, hi)`` missing, e.g. ``NaN/inf in mu, spikes in temperature``."""
+    causes = []
+    if not real[lo:hi].all():
+        causes.append("rows missing from the file")
+    for name in VALUES:
+        values = analysed[name][lo:hi]
+        if np.any(~np.isfinite(values) & real[lo:hi]):
+            causes.append(f"NaN/inf in {name}")
+        idx = prep.flagged.get(name)
+        if idx is not None and np.any((idx >= lo) & (idx < hi)):
+            causes.append(f"spikes or excursions in {name}")
+    return ", ".join(causes)
+
+
+def _gap_problem(prep: Preparation, analysed: dict, missing: np.ndarray, rows, h: float,
+                 max_gap: float) -> str | None:
+    starts, ends = _runs(missing)
+    if not starts.size:
+        return None
+    lengths = ends - starts
+    worst = int(np.argmax(lengths))
+    if lengths[worst] * h <= max_gap * (1.0 + 1e-9):
+        return None
+    lo, hi = int(starts[worst]), int(ends[worst])
+    why = _causes(prep, analysed, _real_rows(prep, missing.size), lo, hi)
+    return (f"missing samples: {hi - lo} in a row ({(hi - lo) * h:.3g} s; {why}) from "
+            f"{where(rows, analysed['time'], lo)}, longer than the longest bridged gap ({max_gap:g} s)")
+
+
+def _real_rows(prep: Preparation, m: int) -> np.ndarray:
+    """Boolean (m,) of the analysed frame: True for rows of the file, False for inserted ones."""
+    real = np.ones(m, dtype=bool)
+    if prep.inserted_count.size:
+        real[np.repeat(prep.inserted_at, prep.inserted_count) + np.arange(prep.n_rows_inserted)] = False
+    return real
+
+
+def prepare_application(arrays: dict, first_row: int, options: ReadOptions | None = None) -> Preparation:
+    """Decide what of one application is analysed.
+
+    arrays: column name -> float64 (n,) for the five signals; first_row: 1-based file row
+    of its first sample. Never raises for a problem of the data: a failed
+    :class:`Preparation` carries the reason.
+    """
+    opts = options or ReadOptions()
+    time, force = arrays["time"], arrays["normal_force"]
+    n = time.size
+    prep = Preparation(n_rows=n, stop=n)
+    if n < MIN_SAMPLES:
+        return prep.fail([f"too short: {n} sample(s), need at least {MIN_SAMPLES}"], _rate(sampling_step(time)))
+    phase = loaded_phase(force, opts.contact, opts.contact_hold)
+    if isinstance(phase, str):
+        return prep.fail([phase], _rate(sampling_step(time)))
+    prep.plateau_n, prep.threshold_n = phase.plateau, phase.threshold
+    prep.start, prep.stop = _trim_missing_ends(arrays, phase.start, phase.stop)
+    _offset(prep, force, phase, opts)
+    m = prep.stop - prep.start
+    if m < MIN_SAMPLES:
+        return prep.fail([f"too short: loaded phase of {m} sample(s) (of {n} rows), need at least {MIN_SAMPLES}"],
+                         _rate(sampling_step(time)))
+    rows = first_row + prep.start + np.arange(m, dtype=np.int64)
+    frame = time_frame(time[prep.start:prep.stop], rows, opts.max_gap)
+    if isinstance(frame, list):
+        return prep.fail(frame, _rate(sampling_step(time[prep.start:prep.stop])))
+    prep.rate_hz = _rate(frame.h)
+    prep.grid = (frame.t0, frame.h)
+    prep.inserted_at, prep.inserted_count = frame.inserted_at, frame.inserted_count
+    prep.n_time_filled = frame.n_filled
+    analysed = apply_preparation(arrays, prep)
+    rows = _file_rows(prep, first_row, frame)
+    problems = _missing_values(prep, analysed, rows, opts)
+    if problems:
+        return prep.fail(problems)
+    missing = np.zeros(analysed["time"].size, dtype=bool)
+    for name in VALUES:
+        missing |= ~np.isfinite(analysed[name])
+        if name in prep.flagged:
+            missing[prep.flagged[name]] = True
+    prep.n_bridged = int(missing.sum())
+    problem = _gap_problem(prep, analysed, missing, rows, frame.h, opts.max_gap)
+    if problem:
+        return prep.fail([problem])
+    return prep

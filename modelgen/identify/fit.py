@@ -10,8 +10,8 @@
   friction physics), not white sensor noise, whose min/max grow with the sample count.
 * **Laws with states** (Ostermeyer): TVR (:mod:`modelgen.identify.tvr`) smooths the
   measured states (mu, T_p) and returns their derivatives; the inputs (F_n, v_r) are
-  smoothed quadratically (they are set-point profiles).  The known-structure library (:func:`modelgen.identify.library.known_structure`)
-  turns each rate into a linear regression; the coefficients map back to the physical
+  smoothed quadratically (they are set-point profiles).  The known-structure library
+  (:func:`modelgen.identify.library.known_structure`) turns each rate into a linear regression; the coefficients map back to the physical
   parameters (alpha, beta, gamma, delta, epsilon, T0 in tribometer units: W, °C, s).
   Optionally an output-error fit refines them (simulate and match with
   :func:`scipy.optimize.least_squares`).  The fitted law is simulated from the measured
@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..data.validate import READER_COLUMNS
 from . import bands as _bands
 from . import library as _library
 from .tvr import smooth, smooth_quadratic
@@ -78,7 +79,7 @@ class FitOptions:
     tvr_tol: float = 1e-3
 
     @classmethod
-    def coerce(cls, options) -> "FitOptions":
+    def coerce(cls, options) -> FitOptions:
         if options is None:
             return cls()
         if isinstance(options, cls):
@@ -278,6 +279,12 @@ def _parameter_errors(lib: _library.Library, coefs: list, covs: list) -> np.ndar
     return np.sqrt(np.abs(var))
 
 
+def _weights(values: np.ndarray) -> np.ndarray | None:
+    """TVR fidelity weights (n,): zero on missing (NaN/inf) samples; None when none is missing."""
+    finite = np.isfinite(values)
+    return None if finite.all() else finite.astype(np.float64)
+
+
 def _dt(app) -> float:
     rate = getattr(app, "rate_hz", None)
     if rate and np.isfinite(rate) and rate > 0:
@@ -294,17 +301,23 @@ def fit_application(app, law, options=None) -> ApplicationFit:
     prepared = prepare(law)
     opts = FitOptions.coerce(options)
     app_id = int(app.id)
+    reader = dict(getattr(app, "decisions", None) or {})
     if getattr(app, "status", "ok") != "ok":
-        return _failed(app_id, prepared, getattr(app, "reason", "") or "failed in reading")
+        return _failed(app_id, prepared, getattr(app, "reason", "") or "failed in reading", reader)
     mu_raw = np.asarray(app.mu, dtype=np.float64)
     n = mu_raw.size
-    if n < 20:
-        return _failed(app_id, prepared, f"only {n} samples (need >= 20)")
+    # missing samples (NaN: dropouts, spikes, missing rows, marked by the reader) get zero
+    # TVR fidelity weight and are left out of every regression, mean and band
+    observed = np.isfinite(mu_raw)
+    if np.count_nonzero(observed) < 20:
+        return _failed(app_id, prepared, f"only {np.count_nonzero(observed)} samples (need >= 20)", reader)
     dt = _dt(app)
     smooth_kw = {"tol": opts.tvr_tol}
-    mu_s, dmu, info_mu = smooth(mu_raw, dt, opts.alpha_mu, return_info=True, **smooth_kw)
-    coulomb = {"mu_mean": float(mu_s.mean()), "mu_min": float(mu_s.min()), "mu_max": float(mu_s.max())}
-    diagnostics = {"n_samples": n, "rate_hz": 1.0 / dt, "tvr_iterations_mu": info_mu.iterations}
+    mu_s, dmu, info_mu = smooth(mu_raw, dt, opts.alpha_mu, return_info=True, weights=_weights(mu_raw),
+                                **smooth_kw)
+    mu_seen = mu_s[observed]
+    coulomb = {"mu_mean": float(mu_seen.mean()), "mu_min": float(mu_seen.min()), "mu_max": float(mu_seen.max())}
+    diagnostics = {**reader, "n_samples": n, "rate_hz": 1.0 / dt, "tvr_iterations_mu": info_mu.iterations}
     idx = _downsample(n, opts.trace_points) if opts.trace_points else None
     time = np.asarray(app.time, dtype=np.float64)
 
@@ -328,17 +341,22 @@ def fit_application(app, law, options=None) -> ApplicationFit:
             continue
         raw = np.asarray(getattr(app, col), dtype=np.float64)
         columns[state] = raw
-        s, d, info = smooth(raw, dt, opts.alpha_T, return_info=True, **smooth_kw)
+        observed &= np.isfinite(raw)
+        s, d, info = smooth(raw, dt, opts.alpha_T, return_info=True, weights=_weights(raw), **smooth_kw)
         values[state], derivs[state] = s, d
         diagnostics[f"tvr_iterations_{state}"] = info.iterations
     for name in prepared.inputs:
         raw = np.asarray(getattr(app, prepared.measured.get(name, name)), dtype=np.float64)
-        values[name] = smooth_quadratic(raw, dt, opts.tau_inputs)
+        observed &= np.isfinite(raw)
+        values[name] = smooth_quadratic(raw, dt, opts.tau_inputs, weights=_weights(raw))
     if not all(np.all(np.isfinite(v)) for v in values.values()):
         return _failed(app_id, prepared, "non-finite samples", diagnostics)
 
     cut = int(round(opts.trim * n))
-    rows = slice(cut, n - cut)
+    rows = observed.copy()
+    rows[:cut] = False
+    rows[n - cut:] = False
+    diagnostics["n_missing"] = int(n - np.count_nonzero(observed))
     coefs, covs, flagged_terms = [], [], []
     conditions, unexplained = [], []
     for j, state in enumerate(lib.states):
@@ -406,7 +424,7 @@ def fit_application(app, law, options=None) -> ApplicationFit:
     if status == "ok":
         simulated = prepared.simulator.simulate(sim_params, x0, inputs, dt, backend="auto")
         if opts.refine:
-            refined, sim_ref, info = _output_error(prepared, sim_params, x0, inputs, dt, values)
+            refined, sim_ref, info = _output_error(prepared, sim_params, x0, inputs, dt, values, observed)
             diagnostics.update(info)
             if info["output_error_cost"] < info["equation_error_cost"]:
                 sim_params, simulated = refined, sim_ref
@@ -420,11 +438,13 @@ def fit_application(app, law, options=None) -> ApplicationFit:
         state_names = list(prepared.states)
         i_mu = state_names.index(prepared.coefficient) if prepared.coefficient in state_names else 0
         i_T = 1 - i_mu if len(state_names) == 2 else None
-        mu_band = _bands.bias_band(values[state_names[i_mu]], simulated[i_mu])
-        diagnostics["rmse_sim_mu"] = float(np.sqrt(np.mean((values[state_names[i_mu]] - simulated[i_mu]) ** 2)))
+        seen = {k: v[observed] for k, v in values.items()}
+        sim_seen = simulated[:, observed]
+        mu_band = _bands.bias_band(seen[state_names[i_mu]], sim_seen[i_mu])
+        diagnostics["rmse_sim_mu"] = float(np.sqrt(np.mean((seen[state_names[i_mu]] - sim_seen[i_mu]) ** 2)))
         if i_T is not None:
-            T_band = _bands.bias_band(values[state_names[i_T]], simulated[i_T])
-            diagnostics["rmse_sim_T"] = float(np.sqrt(np.mean((values[state_names[i_T]] - simulated[i_T]) ** 2)))
+            T_band = _bands.bias_band(seen[state_names[i_T]], sim_seen[i_T])
+            diagnostics["rmse_sim_T"] = float(np.sqrt(np.mean((seen[state_names[i_T]] - sim_seen[i_T]) ** 2)))
         if idx is not None:
             trace = {"time": time[idx], "mu": values[state_names[i_mu]][idx], "mu_sim": simulated[i_mu][idx]}
             if i_T is not None:
@@ -447,18 +467,20 @@ def _refit_stats(lib, values, derivs, rows, blocked, rcond) -> _RefitStats:
     return _RefitStats(grams, moments, expansions, nbs, blocked, rcond)
 
 
-def _output_error(prepared: PreparedLaw, p0, x0, inputs, dt, values):
-    """Refine parameters by matching the simulated states to the smoothed measurements."""
+def _output_error(prepared: PreparedLaw, p0, x0, inputs, dt, values, observed):
+    """Refine parameters by matching the simulated states to the smoothed measurements
+    at the observed samples (``observed`` (T,) bool)."""
     from scipy.optimize import least_squares
 
     sim = prepared.simulator
     target = np.array([values[s] for s in sim.states])
     weights = 1.0 / np.maximum(target.std(axis=1, keepdims=True), 1e-12)
     step = max(1, target.shape[1] // 1000)
+    keep = np.flatnonzero(observed)[::step]
 
     def residual(logp):
         y = sim.simulate(np.exp(logp) * np.sign(p0), x0, inputs, dt, backend="numpy")
-        r = ((y - target) * weights)[:, ::step].ravel()
+        r = ((y - target) * weights)[:, keep].ravel()
         return np.where(np.isfinite(r), r, 1e6)
 
     signs_ok = np.all(p0 != 0) and np.all(np.isfinite(p0))
@@ -514,7 +536,10 @@ def parameter_rows(fits: list[ApplicationFit]) -> list[dict]:
                     "mu_max": f.coulomb.get("mu_max", np.nan),
                     "mu_bias_min": f.mu_band[0], "mu_bias_max": f.mu_band[1],
                     "T_bias_min": f.T_band[0], "T_bias_max": f.T_band[1]})
-        for k in ("condition_number", "r2_mu", "r2_T_p", "rmse_sim_mu", "rmse_sim_T", "n_samples", "rate_hz"):
+        for k in ("condition_number", "r2_mu", "r2_T_p", "rmse_sim_mu", "rmse_sim_T", "n_samples", "rate_hz",
+                  "n_missing"):
             row[k] = f.diagnostics.get(k, np.nan)
+        for k in READER_COLUMNS:
+            row[k] = f.diagnostics.get(k)
         rows.append(row)
     return rows

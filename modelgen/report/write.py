@@ -13,6 +13,7 @@ import numpy as np
 
 from . import figures as F
 from ..atomic import write_bytes, write_text
+from ..data.validate import READER_COLUMNS
 from .html import FigureItem, render
 
 _BASE_COLUMNS = ["model", "application", "status", "reason", "mu_mean", "mu_min", "mu_max",
@@ -60,7 +61,9 @@ def application_rows(result) -> tuple[list[str], list[dict]]:
     """Columns and rows of applications.csv: one row per model and application.
 
     Law parameters are in tribometer units (as identified) with the model-unit value in
-    ``<name>_model`` for laws that are rescaled; max Re in 1/s.
+    ``<name>_model`` for laws that are rescaled; max Re in 1/s; then the reader's decisions
+    about the application (:data:`~modelgen.data.validate.READER_COLUMNS`: rows trimmed
+    outside the loaded phase, samples bridged, force offset estimated and subtracted, N).
     """
     param_cols: list[str] = []
     for ms in result.models.values():
@@ -86,8 +89,9 @@ def application_rows(result) -> tuple[list[str], list[dict]]:
             nominal = ms.nominal[i]
             row["max_re_nominal"], row["max_re_min"], row["max_re_max"] = nominal, ms.lower[i], ms.upper[i]
             row["stable_nominal"] = bool(nominal < 0) if np.isfinite(nominal) else None
+            row.update(getattr(result, "reader", {}).get(rec.application, {}))
             rows.append(row)
-    return _BASE_COLUMNS + param_cols + _TAIL_COLUMNS, rows
+    return _BASE_COLUMNS + param_cols + _TAIL_COLUMNS + list(READER_COLUMNS), rows
 
 
 def applications_csv(result) -> str:

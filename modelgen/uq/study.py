@@ -43,7 +43,9 @@ class StudyOptions:
     """Settings of one study. ``alphas``: fuzzy levels (0 and 1 always added);
     ``n_boot``: bootstrap resamples; ``mc``: Monte Carlo samples per model (0 = off);
     ``chunk_size``: applications per executor task; ``backend``: evaluator backend;
-    ``example_application``: application shown in the bias figures (None = first usable)."""
+    ``example_application``: application shown in the bias figures (None = first usable);
+    ``read_options``: how the reader prepares each application (a
+    :class:`~modelgen.data.options.ReadOptions`, a mapping of its fields, or None)."""
 
     models: tuple[str, ...] = DEFAULT_MODELS
     alphas: tuple[float, ...] = fuzzy.DEFAULT_ALPHAS
@@ -55,6 +57,7 @@ class StudyOptions:
     backend: str = "auto"
     example_application: int | None = None
     fit_options: dict | None = None
+    read_options: object = None
 
 
 @dataclass
@@ -92,6 +95,7 @@ class StudyResult:
     mean_cof: np.ndarray
     example: dict
     application_ids: np.ndarray
+    reader: dict = field(default_factory=dict)   # application id -> the reader's decisions
 
 
 def label_of(model) -> str:
@@ -337,7 +341,8 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
         from ..data import default_procedure, open_procedure
 
         path = Path(data) if data is not None else default_procedure()
-        procedure = open_procedure(path, columns)
+        procedure = open_procedure(path, columns, options.read_options)
+        procedure.require_usable()
         apps = list(procedure.applications())
         scaling_info = _scaling(procedure, stateful[0], options.backend) if stateful else None
         s = scaling_info["s"] if scaling_info else None
@@ -356,11 +361,9 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
             ms.source = sources[n]
     for n, ms in studies.items():
         if not np.isfinite(ms.nominal).any():
-            reasons = sorted({r.reason for r in ms.records})[:3]
-            from ..errors import UserError
+            from ..data.reasons import no_usable
 
-            raise UserError(f"{n}: no usable application out of {len(ms.records)} "
-                            f"({'; '.join(reasons) or 'no applications'})", source=str(path))
+            raise no_usable(len(ms.records), [r.reason for r in ms.records], source=str(path), prefix=f"{n}: ")
     with stages.stage("statistics"):
         summaries = {}
         for n, ms in studies.items():
@@ -404,7 +407,8 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
             "timings": stages.timings,
         },
     }
-    return StudyResult(summary, studies, mean_cof, example, ids)
+    reader = {a.id: a.decisions() for a in procedure.index}
+    return StudyResult(summary, studies, mean_cof, example, ids, reader)
 
 
 def _scaling(procedure, model_name: str, backend: str) -> dict:

@@ -1,0 +1,48 @@
+"""Failure reasons of applications, grouped: for the one-line whole-file error and the tables.
+
+A reason is one or more problems joined by ``"; "``; each problem starts with its kind
+(``"negative normal force: -5 at row 21 ..."``). The kind is the text before the first
+colon with every number replaced by ``N``, so the same problem in many applications (at
+different rows and times) counts as one kind.
+"""
+
+from __future__ import annotations
+
+import re
+from collections import Counter
+from collections.abc import Iterable
+
+from ..errors import DataFileError
+
+_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
+#: kinds shown in the one-line message
+SHOWN_KINDS = 3
+
+
+def reason_kind(problem: str) -> str:
+    """The kind of one problem: its text before the first colon, numbers as ``N``."""
+    head = problem.split(":", 1)[0].strip()
+    return _NUMBER.sub("N", head)[:120] or "no reason given"
+
+
+def reason_counts(reasons: Iterable[str]) -> list[tuple[str, int]]:
+    """(kind, number of applications) pairs, most frequent first (a kind counts once per
+    application)."""
+    counts: Counter = Counter()
+    for reason in reasons:
+        parts = [p for p in (reason or "").split("; ") if p.strip()] or [""]
+        counts.update({reason_kind(p) for p in parts})
+    return counts.most_common()
+
+
+def no_usable(n: int, reasons: Iterable[str], source: str | None = None, prefix: str = "",
+              suffix: str = "") -> DataFileError:
+    """The whole-file error: ``no usable application out of N (reasons: kind ×k, ...)``
+    (``prefix`` and ``suffix`` are put around it, e.g. the model's name)."""
+    counts = reason_counts(reasons)
+    shown = "; ".join(f"{kind} ×{count}" for kind, count in counts[:SHOWN_KINDS])
+    more = len(counts) - SHOWN_KINDS
+    if more > 0:
+        shown += f"; {more} other kind(s)"
+    text = f"no usable application out of {n}" + (f" (reasons: {shown})" if n else " (the file has none)")
+    return DataFileError(prefix + text + suffix, source=source)
