@@ -42,7 +42,8 @@ def command(data, model, out, columns, jobs, refine, alpha_mu, alpha_T, contact,
     from ..identify.fit import FitOptions, fit_procedure, parameter_rows, prepare
     from ..model import load_model
 
-    law = load_model(model).symbolic.friction_law
+    model_obj = load_model(model)
+    law = model_obj.symbolic.friction_law
     options = {"refine": refine}
     if alpha_mu is not None:
         options["alpha_mu"] = alpha_mu
@@ -84,7 +85,7 @@ def command(data, model, out, columns, jobs, refine, alpha_mu, alpha_T, contact,
         from ..data.reasons import no_usable
 
         raise no_usable(len(fits), [f.reason for f in fits], source=str(procedure.path),
-                        prefix=f"{law.name}: ", suffix=f"; per application in {target}")
+                        prefix=f"{model_obj.name}: ", suffix=f"; per application in {target}")
     click.echo(f"fitted {law.name} to {len(fits)} applications "
                f"({counts['ok']} ok, {counts['non-identifiable']} non-identifiable, {counts['failed']} failed)"
                f" -> {target}")

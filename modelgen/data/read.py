@@ -398,15 +398,18 @@ def _csv_text_error(path: Path, cols: list[str], exc: Exception) -> DataFileErro
             suspects = [header[int(match.group(1))]]
     except (pa.ArrowException, IndexError, UnicodeDecodeError):
         pass
-    try:
-        for col in suspects:
+    for col in suspects:
+        try:
             reader = _csv_reader(path, [col], {col: pa.string()})
             row0 = 0
             for batch in reader:
                 _first_text(batch.column(0), path, col, row0)
                 row0 += batch.num_rows
-    except (pa.ArrowException, UnicodeDecodeError) as inner:
-        return DataFileError(f"CSV conversion failed ({_brief(inner)})", source=str(path))
+        except (pa.ArrowException, UnicodeDecodeError) as inner:
+            if "UTF8" in str(inner) or isinstance(inner, UnicodeDecodeError):
+                return DataFileError(f"column {col!r} holds bytes that are not UTF-8 text (a value in another "
+                                     f"encoding?); save the CSV as UTF-8", source=str(path))
+            return DataFileError(f"CSV conversion failed ({_brief(inner)})", source=str(path))
     return DataFileError(f"CSV conversion failed ({_brief(exc)})", source=str(path))
 
 
@@ -487,7 +490,8 @@ def _summarise(app_id: int, arrays: dict, first_row: int, options: ReadOptions) 
     data = apply_preparation(arrays, prep)
     finite = {k: v[np.isfinite(v)] for k, v in data.items()}
     stat = lambda f, v: float(f(v)) if v.size else float("nan")  # noqa: E731
-    power = np.abs(data["normal_force"] * data["velocity"])
+    with np.errstate(over="ignore", invalid="ignore"):
+        power = np.abs(data["normal_force"] * data["velocity"])
     power = power[np.isfinite(power)]
     return ApplicationSummary(
         id=app_id, first_row=first_row, n_samples=len(arrays["time"]), rate_hz=prep.rate_hz,

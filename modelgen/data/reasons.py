@@ -19,6 +19,21 @@ _NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 SHOWN_KINDS = 3
 
 
+def split_reason(reason: str) -> list[str]:
+    """The problems of one reason: split at ``"; "`` outside parentheses."""
+    parts, depth, start = [], 0, 0
+    for i, char in enumerate(reason):
+        if char in "([":
+            depth += 1
+        elif char in ")]":
+            depth = max(depth - 1, 0)
+        elif char == ";" and depth == 0 and reason.startswith("; ", i):
+            parts.append(reason[start:i])
+            start = i + 2
+    parts.append(reason[start:])
+    return [p for p in parts if p.strip()]
+
+
 def reason_kind(problem: str) -> str:
     """The kind of one problem: its text before the first colon, numbers as ``N``."""
     head = problem.split(":", 1)[0].strip()
@@ -30,7 +45,7 @@ def reason_counts(reasons: Iterable[str]) -> list[tuple[str, int]]:
     application)."""
     counts: Counter = Counter()
     for reason in reasons:
-        parts = [p for p in (reason or "").split("; ") if p.strip()] or [""]
+        parts = split_reason(reason or "") or [""]
         counts.update({reason_kind(p) for p in parts})
     return counts.most_common()
 

@@ -2,8 +2,8 @@
 
 A sample ``x_i`` is a spike when ``|x_i - m_i| > k * s_i`` with
 
-* ``m_i`` the median of the ``2h + 1`` samples centred on ``i`` (``h`` = 5, edges padded
-  with the end values);
+* ``m_i`` the median of the ``2h + 1`` samples centred on ``i`` (``h`` = 5; within ``h``
+  samples of an end, the first or last ``2h + 1`` samples);
 * ``s_i = max(1.4826 * median_j |x_j - m_i|, s_floor)`` the window's robust standard
   deviation (the classic Hampel scale), floored by ``s_floor`` = the larger of the
   application's robust residual scale ``1.4826 * median |x - m|`` and the signal's
@@ -26,6 +26,11 @@ from .contact import MAD_SIGMA
 
 def spikes(values: np.ndarray, half_width: int, sigmas: float) -> np.ndarray:
     """Boolean mask (n,) of the spikes among the finite samples of ``values`` (n,)."""
+    with np.errstate(over="ignore", invalid="ignore"):   # values near the float range: no warnings
+        return _spikes(values, half_width, sigmas)
+
+
+def _spikes(values: np.ndarray, half_width: int, sigmas: float) -> np.ndarray:
     n = values.size
     finite = np.isfinite(values)
     out = np.zeros(n, dtype=bool)
@@ -33,16 +38,21 @@ def spikes(values: np.ndarray, half_width: int, sigmas: float) -> np.ndarray:
         return out
     k = np.arange(n)
     filled = values if finite.all() else np.interp(k, k[finite], values[finite])
-    median = median_filter(filled, size=2 * half_width + 1, mode="nearest")
+    width = 2 * half_width + 1
+    median = median_filter(filled, size=width, mode="nearest")
+    median[:half_width] = np.median(filled[:width])          # no padding: an edge value counted
+    median[n - half_width:] = np.median(filled[n - width:])  # many times would make it "typical"
     resid = np.abs(filled - median)
     steps = np.abs(np.diff(filled[finite]))
     steps = steps[steps > 0]
-    floor = max(MAD_SIGMA * float(np.median(resid[finite])), float(steps.min()) if steps.size else 0.0)
+    seen = resid[finite]
+    typical = float(np.partition(seen, seen.size // 2)[seen.size // 2])   # median (upper middle)
+    floor = max(MAD_SIGMA * typical, float(steps.min()) if steps.size else 0.0)
     candidates = np.flatnonzero(finite & (resid > sigmas * floor))
     if not candidates.size:
         return out
-    padded = np.pad(filled, half_width, mode="edge")
-    windows = np.lib.stride_tricks.sliding_window_view(padded, 2 * half_width + 1)[candidates]
+    starts = np.clip(candidates - half_width, 0, n - width)
+    windows = np.lib.stride_tricks.sliding_window_view(filled, width)[starts]
     local = MAD_SIGMA * np.median(np.abs(windows - median[candidates, None]), axis=1)
     out[candidates] = resid[candidates] > sigmas * np.maximum(local, floor)
     return out
