@@ -139,8 +139,8 @@ CASES = [
     ("uint64.parquet", _parquet(application=pa.array(np.repeat(np.array([1, 2, 2**63 + 5], dtype=np.uint64), N))),
      "is too large (ids are integers below 2**63)"),
     ("bool.parquet", _parquet(mu=np.zeros(3 * N, dtype=bool)), "column 'mu' is not numeric (type bool)"),
-    ("timestamp.parquet", _parquet(time=pa.array(np.arange(3 * N).astype("datetime64[ms]"))),
-     "column 'time' is not numeric (type timestamp"),
+    ("timestamp.parquet", _parquet(mu=pa.array(np.arange(3 * N).astype("datetime64[ms]"))),
+     "column 'mu' is not numeric (type timestamp"),
     ("nested.parquet", _parquet(velocity=pa.array([[1.0]] * (3 * N))), "column 'velocity' is not numeric (type list"),
 ]
 
@@ -154,6 +154,19 @@ def test_hostile_file_is_one_line(tmp_path, name, make, needle):
     with pytest.raises(DataFileError):
         with deadline():
             open_procedure(path)
+
+
+@pytest.mark.parametrize("kind", ["datetime64[ms]", "datetime64[ns]", "timedelta64[us]"])
+def test_parquet_time_as_timestamps_is_read_in_seconds(tmp_path, kind):
+    cols = columns()
+    start = np.datetime64("2024-05-01T08:00:00", "ms") if kind.startswith("datetime") else np.timedelta64(0, "ms")
+    cols["time"] = pa.array((start + (np.arange(3 * N) * 10).astype("timedelta64[ms]")).astype(kind))
+    path = tmp_path / "stamps.parquet"
+    pq.write_table(pa.table(cols), path)
+    proc = open_procedure(path)
+    assert proc.n_ok == 3 and proc.index[0].rate_hz == pytest.approx(100.0, rel=1e-9)
+    app = next(proc.applications())
+    np.testing.assert_allclose(app.time, np.arange(N) * 0.01, rtol=0, atol=1e-12)   # s since the first stamp
 
 
 def test_one_file_column_for_two_names(tmp_path):

@@ -60,7 +60,7 @@ def _preparation_lines(prep: dict, n_apps: int) -> list[str]:
         action = f"{policy:.4g} N subtracted from every application (--force-offset {policy:g})"
     lines.append(f"F_n offset    {estimate}; {action}")
     for note, count in prep["notes"].items():
-        if not note.startswith("normal-force offset") or policy == "auto" and "not estimated" in note:
+        if "subtracted (" not in note:   # the subtractions are the line above
             lines.append(f"  {count} × {note}")
     return lines
 

@@ -331,8 +331,40 @@ def _float_ids(ids: np.ndarray, row0: int, path: Path) -> np.ndarray:
     return ids.astype(np.int64)
 
 
+_SECONDS_PER_UNIT = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+
+
+def _is_temporal(typ) -> bool:
+    import pyarrow as pa
+
+    return pa.types.is_timestamp(typ) or pa.types.is_duration(typ)
+
+
 def _numeric(batch_column) -> np.ndarray:
     return batch_column.to_numpy(zero_copy_only=False).astype(np.float64, copy=False)
+
+
+class _Seconds:
+    """A Parquet timestamp or duration column (the time column) in float64 seconds since
+    the file's first time stamp: the ticks are subtracted as integers first, so no
+    precision is lost to the size of an epoch time; nulls become NaN."""
+
+    def __init__(self):
+        self.origin = None
+
+    def __call__(self, column) -> np.ndarray:
+        import pyarrow as pa
+
+        ticks = column.cast(pa.int64()).to_numpy(zero_copy_only=False)
+        if column.null_count:
+            valid = ~column.is_null().to_numpy(zero_copy_only=False)
+        else:
+            valid = np.ones(ticks.size, dtype=bool)
+        if self.origin is None and valid.any():
+            self.origin = int(ticks[valid][0])
+        out = np.full(ticks.size, np.nan)
+        out[valid] = (ticks[valid].astype(np.int64) - (self.origin or 0)) * _SECONDS_PER_UNIT[column.type.unit]
+        return out
 
 
 def _check_parquet_types(pf, mapping: dict[str, str], path: Path) -> None:
@@ -342,7 +374,7 @@ def _check_parquet_types(pf, mapping: dict[str, str], path: Path) -> None:
     for name in COLUMNS:
         col = mapping[name]
         typ = schema.field(col).type
-        if pa.types.is_integer(typ) or pa.types.is_floating(typ):
+        if pa.types.is_integer(typ) or pa.types.is_floating(typ) or (name == "time" and _is_temporal(typ)):
             continue
         if pa.types.is_string(typ) or pa.types.is_large_string(typ):
             row0 = 0
@@ -367,8 +399,11 @@ def _parquet_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
         if pf.metadata.num_rows == 0:
             raise DataFileError("no data rows", source=str(path))
         cols = [mapping[n] for n in COLUMNS]
+        readers = {name: _numeric for name in SIGNALS}
+        if _is_temporal(schema.field(mapping["time"]).type):
+            readers["time"] = _Seconds()
         for batch in pf.iter_batches(batch_size=BATCH_ROWS, columns=cols):
-            out = {name: _numeric(batch.column(cols.index(mapping[name]))) for name in SIGNALS}
+            out = {name: readers[name](batch.column(cols.index(mapping[name]))) for name in SIGNALS}
             out["application"] = batch.column(cols.index(mapping["application"]))
             yield out
     except (pa.ArrowException, OSError) as exc:

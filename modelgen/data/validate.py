@@ -146,13 +146,14 @@ def _offset(prep: Preparation, force: np.ndarray, phase: Phase, opts: ReadOption
     if opts.force_offset == "auto":
         if np.isfinite(prep.force_offset_n):
             prep.force_offset_applied_n = prep.force_offset_n
-            prep.notes.append(f"normal-force offset {prep.force_offset_n:.4g} N subtracted (auto)")
+            prep.notes.append("normal-force offset subtracted (auto: the application's own estimate, "
+                              "force_offset_applied_n)")
         else:
             prep.notes.append("normal-force offset not estimated (fewer than 10 unloaded samples): "
                               "nothing subtracted")
     elif opts.force_offset != "none":
         prep.force_offset_applied_n = float(opts.force_offset)
-        prep.notes.append(f"normal-force offset {prep.force_offset_applied_n:.4g} N subtracted (given)")
+        prep.notes.append(f"normal-force offset subtracted (given: {prep.force_offset_applied_n:.6g} N)")
 
 
 def apply_preparation(arrays: dict, prep: Preparation) -> dict:
