@@ -521,13 +521,17 @@ def _concat(parts: list[dict]) -> dict:
 def _summarise(app_id: int, arrays: dict, first_row: int, options: ReadOptions) -> ApplicationSummary:
     """Prepare one application (:mod:`.validate`) and keep its decisions and statistics of
     the analysed samples (missing ones excluded)."""
-    prep = prepare_application(arrays, first_row, options)
-    data = apply_preparation(arrays, prep)
-    finite = {k: v[np.isfinite(v)] for k, v in data.items()}
-    stat = lambda f, v: float(f(v)) if v.size else float("nan")  # noqa: E731
-    with np.errstate(over="ignore", invalid="ignore"):
+    with np.errstate(over="ignore", invalid="ignore"):   # values near the float range: inf, no warning
+        prep = prepare_application(arrays, first_row, options)
+        data = apply_preparation(arrays, prep)
+        finite = {k: v[np.isfinite(v)] for k, v in data.items()}
         power = np.abs(data["normal_force"] * data["velocity"])
-    power = power[np.isfinite(power)]
+        power = power[np.isfinite(power)]
+        return _summary(app_id, arrays, first_row, prep, finite, power)
+
+
+def _summary(app_id, arrays, first_row, prep, finite, power) -> ApplicationSummary:
+    stat = lambda f, v: float(f(v)) if v.size else float("nan")  # noqa: E731
     return ApplicationSummary(
         id=app_id, first_row=first_row, n_samples=len(arrays["time"]), rate_hz=prep.rate_hz,
         status=prep.status, reason=prep.reason,

@@ -68,6 +68,13 @@ def _order_problems(tk: np.ndarray, rows: np.ndarray) -> list[str]:
     return problems
 
 
+def _line(k: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """Least-squares line ``y = t0 + h k`` -> (h, t0) (closed form, centred)."""
+    kc, yc = k - k.mean(), y - y.mean()
+    h = float(kc @ yc / (kc @ kc))
+    return h, float(y.mean() - h * k.mean())
+
+
 def time_frame(time: np.ndarray, rows: np.ndarray, max_gap: float) -> TimeFrame | list[str]:
     """The grid of a phase's time stamps (m,) (file rows ``rows`` (m,)), or the problems."""
     known = np.flatnonzero(np.isfinite(time))
@@ -94,7 +101,7 @@ def time_frame(time: np.ndarray, rows: np.ndarray, max_gap: float) -> TimeFrame 
         np.add.at(shift, positions, extra)
         expanded += np.cumsum(shift)
     k = expanded[known].astype(np.float64)
-    h, t0 = np.polyfit(k, tk - tk[0], 1)
+    h, t0 = _line(k, tk - tk[0])
     resid = np.abs(tk - tk[0] - t0 - h * k)
     i = int(np.argmax(resid))
     if not (h > 0 and resid[i] <= GRID_TOLERANCE * h):
