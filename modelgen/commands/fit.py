@@ -42,6 +42,7 @@ def command(data, model, out, columns, jobs, refine, alpha_mu, alpha_T, contact,
     from ..identify.fit import FitOptions, fit_procedure, parameter_rows, prepare
     from ..model import load_model
 
+    reading = read_options(contact, max_gap, force_offset)   # checked before any work
     model_obj = load_model(model)
     law = model_obj.symbolic.friction_law
     options = {"refine": refine}
@@ -52,7 +53,6 @@ def command(data, model, out, columns, jobs, refine, alpha_mu, alpha_T, contact,
     for name in ("alpha_mu", "alpha_T"):
         if name in options and not options[name] > 0:
             raise UserError(f"--{name.replace('_', '-')} must be positive, got {options[name]}")
-    reading = read_options(contact, max_gap, force_offset)
     procedure = open_procedure(data if data else default_procedure(), columns=parse_column_mapping(columns),
                                options=reading)
     procedure.require_usable()
