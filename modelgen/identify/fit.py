@@ -11,8 +11,10 @@
 * **Laws with states** (Ostermeyer): TVR (:mod:`modelgen.identify.tvr`) smooths the
   measured states (mu, T_p) and returns their derivatives; the inputs (F_n, v_r) are
   smoothed quadratically (they are set-point profiles).  The known-structure library
-  (:func:`modelgen.identify.library.known_structure`) turns each rate into a linear regression; the coefficients map back to the physical
-  parameters (alpha, beta, gamma, delta, epsilon, T0 in tribometer units: W, °C, s).
+  (:func:`modelgen.identify.library.known_structure`) turns each rate into a linear
+  regression; the coefficients map back to the physical parameters (alpha, beta, gamma,
+  delta, epsilon, T0 in tribometer units: W, °C, s).  Missing samples (NaN) get TVR
+  fidelity weight zero and are left out of the regressions, means and bands.
   Optionally an output-error fit refines them (simulate and match with
   :func:`scipy.optimize.least_squares`).  The fitted law is simulated from the measured
   initial state; ``bias = smoothed measurement - simulation`` gives the bands.

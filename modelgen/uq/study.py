@@ -370,7 +370,7 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
             ms.summary = _summarise(ms, options)
             summaries[n] = ms.summary
     if options.mc > 0:
-        for k, (n, ms) in enumerate(studies.items()):
+        for k, ms in enumerate(studies.values()):
             ms.summary["monte_carlo"] = _monte_carlo(ms, options, executor, k, stages)
     ids = np.array([int(a.id) for a in apps], dtype=np.int64)
     mean_cof = np.full(len(apps), np.nan)
