@@ -2,7 +2,7 @@
 
 A reason is one or more problems joined by ``"; "``; each problem starts with its kind
 (``"negative normal force: -5 at row 21 ..."``). The kind is the text before the first
-colon with every number replaced by ``N``, so the same problem in many applications (at
+colon or opening parenthesis with every number replaced by ``N``, so the same problem in many applications (at
 different rows and times) counts as one kind.
 """
 
@@ -35,8 +35,8 @@ def split_reason(reason: str) -> list[str]:
 
 
 def reason_kind(problem: str) -> str:
-    """The kind of one problem: its text before the first colon, numbers as ``N``."""
-    head = problem.split(":", 1)[0].strip()
+    """The kind of one problem: its text before the first colon or " (", numbers as ``N``."""
+    head = problem.split(":", 1)[0].split(" (", 1)[0].strip()
     return _NUMBER.sub("N", head)[:120] or "no reason given"
 
 
