@@ -1,42 +1,78 @@
 """Identification of any declared law: accuracy against per-application truth and the cost
 of output error against equation error, measured in the same run.
 
-1. Stribeck-type law on stop brakings and rate-and-state law (v_0 fixed) on velocity
-   steps: median |relative error| per parameter and the share of ``ok`` applications
-   (bars: 10 % Stribeck, 15 % rate-and-state, >= 90 % ok).
-2. Ostermeyer law on the built-in synthetic procedure without the model-error process
-   ("clean") and with 3x the COF sensor noise: equation error against output error
-   (casadi, ``strategy="output-error"``: started from the equation-error estimate, whose
-   time is included) —
-   median error per parameter, and the per-application time of each with their ratio
-   (bars: output error no worse on clean, better with 3x noise; <= 0.2 s per application).
-3. Discovery on stop brakings of the Ostermeyer law: share of applications whose
+Procedures come from the built-in generator (:mod:`modelgen.data.synth`, any law file as
+the truth, per-application true parameters):
+
+1. Stribeck-type law on the ``stops`` schedule and rate-and-state law (v_0 fixed) on the
+   ``velocity_steps`` schedule: median |relative error| per parameter and the share of
+   ``ok`` applications (bars: 10 % Stribeck, 15 % rate-and-state, >= 90 % ok).
+2. Ostermeyer law on the default procedure (AK-Master type) without the model-error
+   process ("clean") and with 3x the COF sensor noise: equation error against output
+   error (casadi, ``strategy="output-error"``: started from the equation-error estimate,
+   whose time is included) — median error per parameter, and the per-application time of
+   each with their ratio (bars: output error no worse on clean, better with 3x noise;
+   <= 0.2 s per application).
+3. Discovery on the stop brakings of the default procedure: share of applications whose
    full-library (20 terms) sparse regression returns exactly the law's terms (bar: 90 %).
 
 Usage (from the repository root)::
 
-    python benchmarks/bench_identify.py [--applications 40] [--seed 0]
+    python benchmarks/bench_identify.py [--applications 60] [--seed 0] [--only laws|output-error|discovery]
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from modelgen import registry
+from modelgen.data import Application, synth
+from modelgen.identify.discovery import discover
+from modelgen.identify.fit import estimate, fit_application, prepare
+from modelgen.paths import models_dir
 
-from lawdata import law_procedure, relative_errors  # noqa: E402
+COF_NOISE = 0.0025      # the generator's COF sensor noise (σ)
 
-from modelgen import registry  # noqa: E402
-from modelgen.data import Application, synth  # noqa: E402
-from modelgen.identify.discovery import discover  # noqa: E402
-from modelgen.identify.fit import estimate, fit_application, prepare  # noqa: E402
+PROCEDURES = {
+    "stribeck_stops": ("stribeck.toml", "stops", {"mu_s": (0.5, 0.05), "mu_k": (0.38, 0.05), "v_s": (0.5, 0.10)}),
+    "ratestate_steps": ("ratestate.toml", "velocity_steps",
+                        {"mu_0": (0.4, 0.03), "a": (0.012, 0.10), "b": (0.018, 0.10), "D_c": (0.05, 0.10),
+                         "v_0": (1.0, 0.0)}),
+}
 
-TRIBOMETER = dict(synth.NOMINAL)
+
+def _procedure_file(folder: Path, name: str) -> Path:
+    law, schedule, parameters = PROCEDURES[name]
+    lines = ["[procedure]", f'name = "{name}"', f'law = "{models_dir() / law}"', f'schedule = "{schedule}"',
+             "[parameters]"]
+    lines += [f"{k} = {{ nominal = {v}, scatter = {s} }}" for k, (v, s) in parameters.items()]
+    path = folder / f"{name}.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def applications(proc, noise_factor: float = 1.0, seed: int = 0) -> list:
+    """The generated procedure as applications; COF noise raised to ``noise_factor`` x."""
+    rng = np.random.default_rng(seed)
+    extra = np.sqrt(max(noise_factor ** 2 - 1.0, 0.0)) * COF_NOISE
+    m = proc.measured
+    out = []
+    for i in range(proc.n_applications):
+        mu = np.asarray(m["mu"][i], dtype=np.float64)
+        out.append(Application(id=i + 1, time=np.asarray(m["time"][i]), mu=mu + extra * rng.standard_normal(mu.size),
+                               temperature=np.asarray(m["temperature"][i]),
+                               normal_force=np.asarray(m["normal_force"][i]),
+                               velocity=np.asarray(m["velocity"][i]), rate_hz=100.0))
+    return out
+
+
+def relative_errors(fits, truth, names) -> np.ndarray:
+    return np.array([[f.params[k] / truth[k][i] - 1.0 for k in names] for i, f in enumerate(fits)])
 
 
 def _report(name, fits, truth, names, bar):
@@ -49,35 +85,25 @@ def _report(name, fits, truth, names, bar):
 
 
 def laws(n: int, seed: int) -> None:
-    apps, truth = law_procedure("hoffmann_stribeck", "stop", n_apps=n, seed=seed, duration=20.0)
-    law = prepare(registry.model("hoffmann_stribeck").law)
-    fits = [fit_application(a, law) for a in apps]
-    _report("Stribeck on stop brakings (algebraic)", fits, truth, list(law.params), 0.10)
-    apps, truth = law_procedure("hoffmann_ratestate", "steps", n_apps=n, seed=seed, duration=20.0,
-                                speeds=(0.3, 0.6, 1.0, 1.6, 2.5), fixed=("v_0",))
-    law = prepare(registry.model("hoffmann_ratestate").law)
-    t0 = time.perf_counter()
-    fits = [fit_application(a, law) for a in apps]
-    per_app = (time.perf_counter() - t0) / n
-    _report(f"rate-and-state on velocity steps (output error, {per_app:.3f} s/application)", fits, truth,
-            [p for p in law.params if p != "v_0"], 0.15)
-
-
-def _applications(proc, noise_factor: float, seed: int):
-    rng = np.random.default_rng(seed)
-    m = proc.measured
-    extra = np.sqrt(noise_factor ** 2 - 1.0) * synth.NOISE["mu"]
-    return [Application(id=i + 1, time=proc.time[i], mu=m["mu"][i] + extra * rng.standard_normal(proc.time.shape[1]),
-                        temperature=m["temperature"][i], normal_force=m["normal_force"][i],
-                        velocity=m["velocity"][i], rate_hz=100.0) for i in range(proc.time.shape[0])]
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, model, bar in (("stribeck_stops", "hoffmann_stribeck", 0.10),
+                                 ("ratestate_steps", "hoffmann_ratestate", 0.15)):
+            proc = synth.generate(n, seed=seed, procedure=_procedure_file(Path(tmp), name))
+            law = prepare(registry.model(model).law)
+            t0 = time.perf_counter()
+            fits = [fit_application(a, law) for a in applications(proc)]
+            per_app = (time.perf_counter() - t0) / n
+            strategy = ", ".join(sorted({f.strategy for f in fits}))
+            _report(f"{model} on {name} ({strategy}, {per_app:.3f} s/application)", fits, proc.params,
+                    [p for p in law.params if p not in law.fixed], bar)
 
 
 def output_error(n: int, seed: int) -> None:
     law = prepare(registry.model("hoffmann_ostermeyer").law)
-    names = list(synth.PARAMETER_NAMES)
+    names = list(law.params)
     proc = synth.generate(n, seed=seed + 1, model_error_on=False)
     for label, factor in (("clean default procedure", 1.0), ("3x COF noise", 3.0)):
-        apps = _applications(proc, factor, seed)
+        apps = applications(proc, factor, seed)
         rows = {}
         for strategy, options in (("equation error", {}), ("output error", {"strategy": "output-error"})):
             t0 = time.perf_counter()
@@ -100,16 +126,21 @@ def output_error(n: int, seed: int) -> None:
 
 
 def discovery(n: int, seed: int) -> None:
-    apps, _ = law_procedure("hoffmann_ostermeyer", "stop", n_apps=n, seed=seed + 2, duration=40.0,
-                            speeds=(5.0, 15.0), nominal=TRIBOMETER, start_scale=0.2)
     law = registry.model("hoffmann_ostermeyer").law
-    t0 = time.perf_counter()
-    found = [discover(a, law) for a in apps]
-    per_app = (time.perf_counter() - t0) / n
-    share = np.mean([d.matches_law for d in found])
-    print(f"discovery on Ostermeyer stop brakings: {found[0].n_candidates} candidate terms per rate, "
-          f"law's terms recovered in {100 * share:.0f} % of {n} applications ({per_app:.2f} s/application; "
-          f"bar 90 %) {'PASS' if share >= 0.9 else 'FAIL'}")
+    for model_error in (False, True):
+        proc = synth.generate(None, seed=seed + 2, model_error_on=model_error)   # the default procedure
+        stops = np.flatnonzero(proc.per_application["type"] == "stop")[:n]
+        apps = applications(proc)
+        t0 = time.perf_counter()
+        found = [discover(apps[i], law) for i in stops]
+        per_app = (time.perf_counter() - t0) / max(len(stops), 1)
+        share = np.mean([d.matches_law for d in found])
+        label = "with the model-error process (patch dynamics the law does not contain)" if model_error else \
+            "default sensor noise, model-error process off"
+        verdict = "" if model_error else (" (bar 90 %) " + ("PASS" if share >= 0.9 else "FAIL"))
+        print(f"discovery on the stop brakings of the default procedure, {label}: {found[0].n_candidates} "
+              f"candidate terms per rate, law's terms recovered in {100 * share:.0f} % of {len(stops)} "
+              f"applications ({per_app:.2f} s/application){verdict}")
 
 
 def main():

@@ -37,24 +37,30 @@ def test_parameter_map_follows_the_law_file(law):
 
 def test_mapped_law_gives_identical_trajectories(law):
     """Integrating with (model params, s*P) reproduces (tribometer params, P) exactly."""
-    proc = synth.generate(6, seed=5, duration=20.0)
-    power = np.abs(proc.truth["normal_force"] * proc.truth["velocity"])
+    from modelgen.data.truthlaw import simulate
+    from modelgen.paths import models_dir
+
+    proc = synth.generate(6, seed=5, duration=20.0, schedule="drags")
+    force, speed = proc.truth["normal_force"].as_2d(), proc.truth["velocity"].as_2d()
+    power = np.abs(force * speed)
     s = scale_factor(7.5, reference_power(power.mean(axis=1)))
     assert 0.005 < s < 0.02
-    mu0, T0 = proc.truth["mu_law"][:, 0], proc.truth["temperature"][:, 0]
-    mu_a, T_a = synth.integrate_law(proc.params, power, 0.01, mu0, T0)
-    mu_b, T_b = synth.integrate_law(to_model_units(proc.params, s, law), s * power, 0.01, mu0, T0)
-    np.testing.assert_allclose(mu_b, mu_a, rtol=1e-12)
-    np.testing.assert_allclose(T_b, T_a, rtol=1e-12)
-    mu_ss, _ = synth.steady_state(proc.params, 700.0)
-    assert not np.allclose(synth.steady_state(proc.params, 700.0 * s)[0], mu_ss, rtol=1e-2)
+    law_file = models_dir() / "ostermeyer.toml"
+    start = {"mu": proc.truth["mu_law"][:, 0], "T_p": proc.truth["temperature"][:, 0]}
+    a = simulate(law_file, proc.params, {"F_n": force, "v_r": speed}, 0.01, start)
+    b = simulate(law_file, to_model_units(proc.params, s, law), {"F_n": s * force, "v_r": speed}, 0.01, start)
+    np.testing.assert_allclose(b["mu"], a["mu"], rtol=1e-12)
+    np.testing.assert_allclose(b["T_p"], a["T_p"], rtol=1e-12)
+    np.testing.assert_allclose(a["mu"], proc.truth["mu_law"].as_2d(), rtol=1e-12)
 
 
 def test_reference_values_and_operating_point(law):
     assert reference_power([100.0, 300.0, 200.0, 1000.0]) == pytest.approx(250.0)
     assert reference_value([1.0, np.nan, 3.0]) == pytest.approx(2.0)
-    with pytest.raises(ValueError):
+    with pytest.raises(UserError):
         scale_factor(7.5, 0.0)
+    with pytest.raises(UserError):
+        reference_power([float("nan")])
     model = modelgen.load_model("hoffmann_ostermeyer")
     point = operating_point(model, "numpy")
     eq = model.evaluator("numpy").equilibrium({})

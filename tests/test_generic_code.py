@@ -26,7 +26,6 @@ ALLOWED = {
 EXEMPT = {
     "modeldocs.py": "the docs page's line-by-line comparison with the paper's printed eqs. (4), (6)-(17) of "
                     "the Hoffmann/Ostermeyer model is about that paper, not a fact the pipeline uses",
-    "data/synth.py": "the built-in synthetic procedure's own truth (the Ostermeyer law in tribometer units)",
 }
 
 

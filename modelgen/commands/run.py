@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from ..errors import UserError
+from .reading import read_options, reader_options
 
 
 def parse_alphas(text: str) -> tuple[float, ...]:
@@ -44,9 +45,10 @@ def parse_alphas(text: str) -> tuple[float, ...]:
 @click.option("--fit-strategy", "fit_strategy", default="auto", show_default=True,
               type=click.Choice(["auto", "equation-error", "algebraic", "output-error"]),
               help="Identification strategy for every law (auto: from each law and the data).")
+@reader_options
 @click.option("--quiet", is_flag=True, help="No progress output.")
 def command(data, columns, models, out_dir, seed, workers, scheduler, mc, alphas, n_boot, bootstrap_method,
-            backend, refine, fit_strategy, quiet):
+            backend, refine, fit_strategy, contact, max_gap, force_offset, quiet):
     """Probability of stability of the brake model per friction model, as a fuzzy number.
 
     Identifies each friction law per application, propagates the aleatory spread (empirical
@@ -67,12 +69,13 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, mc, alphas
         raise UserError(f"--mc must be >= 0, got {mc}")
     if n_boot < 1:
         raise UserError(f"--bootstrap must be >= 1, got {n_boot}")
+    reading = read_options(contact, max_gap, force_offset)
     fit_options = {"refine": True} if refine else {}
     if fit_strategy != "auto":
         fit_options["strategy"] = fit_strategy
     options = StudyOptions(models=names, alphas=parse_alphas(alphas), seed=seed, n_boot=n_boot,
                            bootstrap_method=bootstrap_method, mc=mc, backend=backend,
-                           fit_options=fit_options or None)
+                           fit_options=fit_options or None, read_options=reading)
     stages = Stages(quiet=quiet)
     with make_executor(workers=workers, scheduler=scheduler) as executor:
         result = run_study(data, parse_column_mapping(columns) or None, options, executor, stages)

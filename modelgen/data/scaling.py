@@ -78,9 +78,14 @@ def to_tribometer_units(params: dict, s, law, time_factor=1.0) -> dict:
 
 
 def scale_factor(q_model: float, q_ref: float) -> float:
-    """s = q_model / q_ref (both of the same matched quantity)."""
-    if not (q_ref > 0 and q_model > 0):
-        raise ValueError(f"matched quantities must be positive (model {q_model}, tribometer {q_ref})")
+    """s = q_model / q_ref (both of the same matched quantity).
+
+    Raises :class:`~modelgen.errors.UserError` (one line, exit 2) unless both are positive
+    finite numbers (a procedure without load or speed, a model without normal force).
+    """
+    if not (np.isfinite(q_ref) and np.isfinite(q_model) and q_ref > 0 and q_model > 0):
+        raise UserError(f"no scale factor from tribometer to model: the matched quantities must be positive "
+                        f"(model {q_model:.6g}, procedure reference {q_ref:.6g})")
     return float(q_model) / float(q_ref)
 
 
@@ -116,7 +121,7 @@ def reference_value(per_application) -> float:
     values = np.asarray(per_application, dtype=np.float64)
     values = values[np.isfinite(values)]
     if not values.size:
-        raise ValueError("no application with a finite mean of the matched quantity")
+        raise UserError("no reference value: no application has a finite mean of the law's matched quantity")
     return float(np.median(values))
 
 
@@ -157,10 +162,13 @@ def operating_point(model, backend: str = "auto") -> dict:
 def reference_power(procedure_or_truth) -> float:
     """P_ref, W: median over applications of the mean measured |F_n v| of each application.
 
-    The reader's friction-power summary (``ApplicationSummary.mean_power``), reported by
+    The reader's load-speed summary (``ApplicationSummary.mean_power``), reported by
     ``modelgen data info``. Accepts a :class:`~modelgen.data.read.Procedure` (failed
-    applications excluded), a ground-truth dict from :func:`~modelgen.data.synth.read_truth`,
-    a path to either file, or an array of per-application mean powers.
+    applications excluded), a ground-truth dict from :func:`~modelgen.data.synth.read_truth`
+    (mean of the noise-free power), a path to either file, or an array of per-application
+    mean powers. A procedure without a usable application raises the one-line ``no usable
+    application out of N (reasons: ...)`` :class:`~modelgen.errors.DataFileError`; no
+    finite power at all a :class:`~modelgen.errors.UserError`.
     """
     from .read import Procedure, open_procedure
 
@@ -173,12 +181,13 @@ def reference_power(procedure_or_truth) -> float:
         else:
             obj = open_procedure(path)
     if isinstance(obj, Procedure):
+        obj.require_usable()
         values = [a.mean_power for a in obj.index if a.status == "ok"]
     elif isinstance(obj, dict):
         values = obj["mean_power"]
     else:
         values = obj
-    try:
-        return reference_value(values)
-    except ValueError:
-        raise ValueError("no application with a finite mean power") from None
+    values = np.asarray(values, dtype=float)
+    if not np.isfinite(values).any():
+        raise UserError("no reference power: no application has a finite mean friction power |F_n v|")
+    return reference_value(values)

@@ -174,11 +174,20 @@ def prepare(law) -> PreparedLaw:
     )
 
 
+def _weights(values: np.ndarray) -> np.ndarray | None:
+    """TVR fidelity weights (n,): zero on missing (NaN/inf) samples; None when none is missing."""
+    finite = np.isfinite(values)
+    return None if finite.all() else finite.astype(np.float64)
+
+
 class Signals:
     """One application's measured signals with cached smoothing (shared by every law fitted
     to it, so the coefficient column is smoothed once).
 
-    ``time`` (n,) s; ``dt`` s; ``raw(column)`` (n,) float64.
+    ``time`` (n,) s; ``dt`` s; ``raw(column)`` (n,) float64. Missing samples (NaN: dropouts,
+    spikes, missing rows, marked by the reader) get TVR fidelity weight zero (the
+    regulariser bridges them); :meth:`observed` says which samples of a set of columns are
+    present, and every regression, mean and band uses only those.
     """
 
     def __init__(self, app):
@@ -200,14 +209,28 @@ class Signals:
         """``(smoothed (n,), derivative (n,), TVRInfo)`` of a column (cached)."""
         key = ("tvr", column, alpha, tol)
         if key not in self._cache:
-            self._cache[key] = smooth(self.raw(column), self.dt, alpha, return_info=True, tol=tol)
+            raw = self.raw(column)
+            self._cache[key] = smooth(raw, self.dt, alpha, return_info=True, tol=tol, weights=_weights(raw))
         return self._cache[key]
 
     def quadratic(self, column: str, tau: float) -> np.ndarray:
         key = ("quadratic", column, tau)
         if key not in self._cache:
-            self._cache[key] = smooth_quadratic(self.raw(column), self.dt, tau)
+            raw = self.raw(column)
+            self._cache[key] = smooth_quadratic(raw, self.dt, tau, weights=_weights(raw))
         return self._cache[key]
+
+    def observed(self, columns) -> np.ndarray:
+        """bool (n,): samples present (finite) in every one of ``columns``."""
+        out = np.ones(self.n, dtype=bool)
+        for column in columns:
+            out &= np.isfinite(self.raw(column))
+        return out
+
+    @property
+    def reader(self) -> dict:
+        """The reader's decisions about the application (trimmed, bridged, offsets, ...)."""
+        return dict(getattr(self.app, "decisions", None) or {})
 
 
 def _dt(app) -> float:
@@ -301,23 +324,32 @@ class Estimator:
         self.params_ = {p: float("nan") for p in self.law.params}
         self.covariance_ = None
         self.status_, self.reason_, self.strategy_ = "failed", "", self.strategy
-        self.bands_, self.diagnostics_, self.trace_, self.coefficient_stats_ = {}, {}, None, {}
+        self.bands_, self.trace_, self.coefficient_stats_ = {}, None, {}
+        self.diagnostics_ = self.signals_.reader
         self._refitter = None
         if getattr(application, "status", "ok") != "ok":
             self.reason_ = getattr(application, "reason", "") or "failed in reading"
             self.strategy_ = ""
             return None
-        if self.signals_.n < 20:
-            self.reason_ = f"only {self.signals_.n} samples (need >= 20)"
+        present = int(np.count_nonzero(np.isfinite(self.signals_.raw(self.coefficient_column()))))
+        if present < 20:
+            self.reason_ = f"only {present} samples (need >= 20)"
             return None
         return self.signals_
+
+    def observed(self, signals: Signals) -> np.ndarray:
+        """bool (n,): samples present in every column the law uses (outputs and inputs)."""
+        columns = {self.coefficient_column(), *self.law.outputs.values(),
+                   *(self.law.column(name) for name in self.law.inputs)}
+        return signals.observed(columns)
 
     def _coefficient_statistics(self, signals: Signals):
         """Smoothed coefficient-of-friction column (n,), its derivative, and mean/min/max."""
         column = self.coefficient_column()
         mu_s, dmu, info = signals.tvr(column, self.options.alpha_mu, self.options.tvr_tol)
-        self.coefficient_stats_ = {"mu_mean": float(mu_s.mean()), "mu_min": float(mu_s.min()),
-                                   "mu_max": float(mu_s.max())}
+        seen = mu_s[np.isfinite(signals.raw(column))]
+        self.coefficient_stats_ = {"mu_mean": float(seen.mean()), "mu_min": float(seen.min()),
+                                   "mu_max": float(seen.max())}
         self.diagnostics_.update({"n_samples": signals.n, "rate_hz": 1.0 / signals.dt,
                                   "tvr_iterations_mu": info.iterations})
         return mu_s, dmu

@@ -161,8 +161,9 @@ class CasadiLaw:
     def residual_function(self, n: int) -> ca.Function:
         """``(p, z, xm, U, Y, W, dt) -> (r, J)`` for ``n`` samples.
 
-        U (n_u, n) inputs, Y (n_out, n) targets, W (n_out, 1) weights; ``r = vec(W*(h - Y))``
-        (n_out*n,) column-major by sample; ``J`` (n_out*n, n_p + n_z) = dr/d(p, z).
+        U (n_u, n) inputs, Y (n_out, n) targets, W (n_out, n) weights per output and sample
+        (zero: a missing sample); ``r = vec(W*(h - Y))`` (n_out*n,) column-major by sample;
+        ``J`` (n_out*n, n_p + n_z) = dr/d(p, z).
         """
         key = ("residual", n)
         if key not in self._cache:
@@ -171,7 +172,7 @@ class CasadiLaw:
             xm = ca.MX.sym("xm", len(self.measured_states))
             U = ca.MX.sym("U", self.n_u, n)
             Y = ca.MX.sym("Y", len(self.outputs), n)
-            W = ca.MX.sym("W", len(self.outputs), 1)
+            W = ca.MX.sym("W", len(self.outputs), n)
             dt = ca.MX.sym("dt")
             x0 = self._initial(p, z, xm, U[:, 0])
             if self.n_x:
@@ -180,7 +181,7 @@ class CasadiLaw:
             else:
                 X = ca.MX(0, n)
             H = self.output.map(n)(X, U, p)
-            r = ca.vec((H - Y) * ca.repmat(W, 1, n))
+            r = ca.vec((H - Y) * W)
             theta = ca.vertcat(p, z)
             self._cache[key] = ca.Function("residual", [p, z, xm, U, Y, W, dt], [r, ca.jacobian(r, theta)])
         return self._cache[key]

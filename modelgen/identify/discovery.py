@@ -147,13 +147,15 @@ def discover(app, law, degree: int = 3, options=None, signals: Signals | None = 
     lib = _library.polynomial(states=prepared.states, power=tuple(names), degree=degree)
     expected = _expected_support(symbolic, prepared, names, exprs)
     reg = regression or SubsetRegression()
+    columns = {prepared.column(s) for s in prepared.states} | {prepared.column(s.name) for s in symbolic.inputs}
+    rows = signals.observed(columns)
     result = Discovery(int(app.id), "ok", n_candidates=lib.rates[0].size)
     for j, state in enumerate(prepared.states):
-        Theta = lib.evaluate(values, j)
+        Theta = lib.evaluate(values, j)[rows]
         if isinstance(reg, SubsetRegression):
-            reg.fit(Theta, derivs[state], complexity=[sum(e) for e in lib.rates[j].exponents])
+            reg.fit(Theta, derivs[state][rows], complexity=[sum(e) for e in lib.rates[j].exponents])
         else:
-            reg.fit(Theta, derivs[state])
+            reg.fit(Theta, derivs[state][rows])
         term_names = lib.term_names(j)
         found = [t for t, on in zip(term_names, reg.support_) if on]
         result.terms[state] = found

@@ -205,7 +205,11 @@ class EquationError(Estimator):
             return self
         n = signals.n
         cut = int(round(opts.trim * n))
-        rows = slice(cut, n - cut)
+        observed = self.observed(signals)
+        rows = observed.copy()
+        rows[:cut] = False
+        rows[n - cut:] = False
+        self.diagnostics_["n_missing"] = int(n - np.count_nonzero(observed))
         coefs, covs, flagged, unexplained, conditions = [], [], [], [], []
         for j, state in enumerate(lib.states):
             xi, cov, bad, d = _regress(lib, j, values, derivs[state], rows, opts.rcond)
@@ -229,7 +233,7 @@ class EquationError(Estimator):
         full_cov[blocked, :] = np.nan
         full_cov[:, blocked] = np.nan
         self.covariance_ = full_cov
-        self._simulate_and_band(values, inputs, signals)
+        self._simulate_and_band(values, inputs, signals, observed)
         self._refitter = self._refit_data(values, derivs, rows, tuple(blocked))
         self.values_, self.inputs_ = values, inputs
         return self
@@ -301,7 +305,7 @@ class EquationError(Estimator):
         raw[drop] = np.nan
         return sorted(blocked + drop), reasons + [note]
 
-    def _simulate_and_band(self, values, inputs, signals):
+    def _simulate_and_band(self, values, inputs, signals, observed):
         law, sim = self.law, self.law.simulator
         if self.status_ != "ok":
             return
@@ -311,16 +315,18 @@ class EquationError(Estimator):
         if not np.all(np.isfinite(simulated)):
             self.status_, self.reason_ = "failed", "the fitted law diverges when simulated over the application"
             return
-        self.set_bands({s: values[s] for s in law.states}, dict(zip(law.states, simulated)), signals)
+        self.set_bands({s: values[s] for s in law.states}, dict(zip(law.states, simulated)), signals, observed)
 
-    def set_bands(self, measured: dict, simulated: dict, signals) -> None:
-        """Bands, simulation RMSE and the trace from measured(smoothed) and simulated outputs."""
+    def set_bands(self, measured: dict, simulated: dict, signals, observed) -> None:
+        """Bands and simulation RMSE over the observed samples, and the trace, from
+        measured (smoothed) and simulated outputs."""
         law = self.law
         idx = downsample(signals.n, self.options.trace_points) if self.options.trace_points else None
         for name in law.bands:
-            self.bands_[name] = _bands.bias_band(measured[name], simulated[name])
+            self.bands_[name] = _bands.bias_band(measured[name][observed], simulated[name][observed])
         for name in measured:
-            self.diagnostics_[f"rmse_sim_{name}"] = float(np.sqrt(np.mean((measured[name] - simulated[name]) ** 2)))
+            bias = measured[name][observed] - simulated[name][observed]
+            self.diagnostics_[f"rmse_sim_{name}"] = float(np.sqrt(np.mean(bias ** 2)))
         if idx is not None:
             self.trace_ = {"time": signals.time[idx], "measured": {k: v[idx] for k, v in measured.items()},
                            "simulated": {k: np.asarray(simulated[k])[idx] for k in measured}}

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..data.validate import READER_COLUMNS
 from ..errors import UserError
 from .base import ApplicationFit, Estimator, FitOptions, PreparedLaw, Signals, failed, prepare
 from .equation_error import BatchRefit, EquationError
@@ -251,8 +252,10 @@ def parameter_rows(fits: list[ApplicationFit]) -> list[dict]:
         for name in bands:
             lo, hi = f.bands.get(name, (np.nan, np.nan))
             row[f"{name}_bias_min"], row[f"{name}_bias_max"] = lo, hi
-        for k in ("condition_number", *rmse, "n_samples", "rate_hz"):
+        for k in ("condition_number", *rmse, "n_samples", "rate_hz", "n_missing"):
             row[k] = f.diagnostics.get(k, np.nan)
+        for k in READER_COLUMNS:
+            row[k] = f.diagnostics.get(k)
         rows.append(row)
     names = list(dict.fromkeys(k for r in rows for k in r))
     return [{k: r.get(k, np.nan) for k in names} for r in rows]

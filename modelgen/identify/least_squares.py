@@ -214,20 +214,26 @@ class AlgebraicLeastSquares(_LeastSquares):
         if law.coefficient in law.params and not law.inputs:
             return self._constant(mu_s, output, signals)
         self.u_ = np.array([signals.quadratic(law.column(n), opts.tau_inputs) for n in law.inputs])
-        self.y_ = signals.raw(self.coefficient_column())
-        if not (np.all(np.isfinite(self.u_)) and np.all(np.isfinite(self.y_))):
+        y = signals.raw(self.coefficient_column())
+        self.observed_ = self.observed(signals)
+        if not np.all(np.isfinite(self.u_)):
             self.reason_ = "non-finite samples"
             return self
-        noise = float(np.sqrt(np.mean((self.y_ - mu_s) ** 2)))
-        self.w_ = 1.0 / max(noise, 1e-12 * max(np.abs(self.y_).max(), 1.0))
+        self.diagnostics_["n_missing"] = int(signals.n - np.count_nonzero(self.observed_))
+        self.y_ = np.where(self.observed_, y, 0.0)
+        seen = self.observed_
+        noise = float(np.sqrt(np.mean((y[seen] - mu_s[seen]) ** 2)))
+        self.w_ = 1.0 / max(noise, 1e-12 * max(np.abs(y[seen]).max(), 1.0))
+        self.W_ = (self.w_ * seen)[None, :]
         self.casadi_ = compiled(law.law)
         self._function = self.casadi_.residual_function(self.u_.shape[1])
         if not self._solve(dict(law.defaults)):
             return self
         fitted = self._curve(self.transform_.full(self.solution_.theta))
         self.fitted_ = fitted
-        resid = self.y_ - fitted
-        ss = float(np.sum((self.y_ - self.y_.mean()) ** 2))
+        seen = self.observed_
+        resid = self.y_[seen] - fitted[seen]
+        ss = float(np.sum((self.y_[seen] - self.y_[seen].mean()) ** 2))
         self.diagnostics_["r2_mu"] = float(1.0 - resid @ resid / ss) if ss > 0 else float("nan")
         if self.status_ == "ok":
             self._band(mu_s, fitted, output, signals)
@@ -257,32 +263,38 @@ class AlgebraicLeastSquares(_LeastSquares):
     def _residual(self, theta, shift=None):
         p = self.transform_.full(theta)
         target = self.y_ if shift is None else self.y_ + shift[0]
-        r, J = self._function(p, [], [], self.u_, target[None, :], np.array([[self.w_]]), 0.0)
+        r, J = self._function(p, [], [], self.u_, target[None, :], self.W_, 0.0)
         r = np.asarray(r, dtype=np.float64).ravel()
         J = np.asarray(J, dtype=np.float64)[:, self.transform_.index] * self.transform_.jacobian_factor(theta)
         return r, J
 
     def _band(self, mu_s, fitted, output, signals):
-        self.bands_ = {output: _bands.bias_band(mu_s, fitted)}
-        self.diagnostics_[f"rmse_sim_{output}"] = float(np.sqrt(np.mean((mu_s - fitted) ** 2)))
+        seen = getattr(self, "observed_", np.ones(mu_s.size, dtype=bool))
+        self.bands_ = {output: _bands.bias_band(mu_s[seen], fitted[seen])}
+        self.diagnostics_[f"rmse_sim_{output}"] = float(np.sqrt(np.mean((mu_s[seen] - fitted[seen]) ** 2)))
         idx = downsample(signals.n, self.options.trace_points) if self.options.trace_points else None
         if idx is not None:
             self.trace_ = {"time": signals.time[idx], "measured": {output: mu_s[idx]},
                            "simulated": {output: fitted[idx]}}
 
 
-def block_means(x: np.ndarray, stride: int) -> np.ndarray:
-    """Means of ``x`` (..., n) over windows of ``stride`` samples centred on every
-    ``stride``-th sample (windows truncated at the ends)."""
-    if stride <= 1:
-        return x
+def block_means(x: np.ndarray, stride: int) -> tuple[np.ndarray, np.ndarray]:
+    """Means of the finite samples of ``x`` (n,) over windows of ``stride`` samples centred on
+    every ``stride``-th sample (windows truncated at the ends), and how many samples each
+    mean has (0: the window is missing; its mean is 0)."""
     n = x.shape[-1]
-    csum = np.concatenate([np.zeros(x.shape[:-1] + (1,)), np.cumsum(x, axis=-1)], axis=-1)
+    finite = np.isfinite(x)
+    values = np.where(finite, x, 0.0)
+    if stride <= 1:
+        return values, finite.astype(np.int64)
+    csum = np.concatenate([[0.0], np.cumsum(values)])
+    ccount = np.concatenate([[0], np.cumsum(finite)])
     centres = np.arange(0, n, stride)
     half = stride // 2
     a = np.clip(centres - half, 0, n)
     b = np.clip(centres + stride - half, 0, n)
-    return (csum[..., b] - csum[..., a]) / (b - a)
+    count = ccount[b] - ccount[a]
+    return np.where(count > 0, (csum[b] - csum[a]) / np.maximum(count, 1), 0.0), count
 
 
 class OutputError(_LeastSquares):
@@ -314,14 +326,19 @@ class OutputError(_LeastSquares):
             smoothed[name] = mu_s if column == coefficient_column else signals.tvr(column, alpha, opts.tvr_tol)[0]
             raw[name] = signals.raw(column)
         inputs = np.array([signals.quadratic(law.column(n), opts.tau_inputs) for n in law.inputs])
-        if not all(np.all(np.isfinite(v)) for v in (*raw.values(), inputs)):
+        if not np.all(np.isfinite(inputs)):
             self.reason_ = "non-finite samples"
             return self
         self.smoothed_ = smoothed
         self.u_ = inputs[:, self.nodes_] if inputs.size else np.zeros((0, self.nodes_.size))
-        self.y_ = np.array([block_means(raw[name], stride) for name in law.outputs])
-        noise = np.array([np.sqrt(np.mean((raw[k] - smoothed[k]) ** 2)) for k in law.outputs])
+        means = [block_means(raw[name], stride) for name in law.outputs]
+        self.y_ = np.array([m for m, _ in means])
+        present = np.array([c > 0 for _, c in means])
+        self.present_ = np.all(present, axis=0)
+        self.diagnostics_["n_missing"] = int(signals.n - np.count_nonzero(self.observed(signals)))
+        noise = np.array([np.sqrt(np.nanmean((raw[k] - smoothed[k]) ** 2)) for k in law.outputs])
         self.w_ = 1.0 / np.maximum(noise, 1e-12 * np.maximum(np.abs(self.y_).max(axis=1), 1.0))
+        self.W_ = self.w_[:, None] * present
         self.dt_ = signals.dt * stride
         free_states = tuple(s for s, mode in law.initial_state.items() if mode == "free")
         measured_states = law.measured_states
@@ -343,7 +360,8 @@ class OutputError(_LeastSquares):
         """Free initial states start at the first averaged value of the output of the same
         name, else at 1."""
         names = list(self.law.outputs)
-        return np.array([self.y_[names.index(s), 0] if s in names else 1.0 for s in self.casadi_.free_states])
+        first = [self.y_[names.index(s), 0] if self.present_[0] else self.smoothed_[s][0] for s in names]
+        return np.array([first[names.index(s)] if s in names else 1.0 for s in self.casadi_.free_states])
 
     def _residual(self, theta, shift=None):
         k = len(self.transform_.names)
@@ -354,7 +372,7 @@ class OutputError(_LeastSquares):
             target = target.copy()
             for b, name in enumerate(self.law.bands[:len(shift)]):
                 target[list(self.law.outputs).index(name)] += shift[b]
-        r, J = self._function(p, z, self.xm_, self.u_, target, self.w_[:, None], self.dt_)
+        r, J = self._function(p, z, self.xm_, self.u_, target, self.W_, self.dt_)
         r = np.asarray(r, dtype=np.float64).ravel()
         J = np.asarray(J, dtype=np.float64)
         with np.errstate(invalid="ignore", over="ignore"):
@@ -380,7 +398,7 @@ class OutputError(_LeastSquares):
         p = np.array([params.get(k, self.law.defaults.get(k, np.nan)) for k in self.law.params], dtype=np.float64)
         if not np.all(np.isfinite(p)):
             return float("inf")
-        r, _ = self._function(p, self._z0(), self.xm_, self.u_, self.y_, self.w_[:, None], self.dt_)
+        r, _ = self._function(p, self._z0(), self.xm_, self.u_, self.y_, self.W_, self.dt_)
         r = np.asarray(r, dtype=np.float64).ravel()
         return 0.5 * float(r @ r) if np.all(np.isfinite(r)) else float("inf")
 
@@ -390,18 +408,20 @@ class OutputError(_LeastSquares):
         if not np.all(np.isfinite(H)):
             self.status_, self.reason_ = "failed", "the fitted law diverges when simulated over the application"
             return
+        seen = self.present_
         measured = {k: self.smoothed_[k][self.nodes_] for k in self.law.outputs}
         simulated = dict(zip(self.law.outputs, H))
         for name, y in zip(self.law.outputs, self.y_):
-            ss = float(np.sum((y - y.mean()) ** 2))
-            resid = y - simulated[name]
+            ss = float(np.sum((y[seen] - y[seen].mean()) ** 2))
+            resid = y[seen] - simulated[name][seen]
             self.diagnostics_[f"r2_{name}"] = float(1.0 - resid @ resid / ss) if ss > 0 else float("nan")
         if self.status_ != "ok":
             return
         for name in self.law.bands:
-            self.bands_[name] = _bands.bias_band(measured[name], simulated[name])
+            self.bands_[name] = _bands.bias_band(measured[name][seen], simulated[name][seen])
         for name in self.law.outputs:
-            self.diagnostics_[f"rmse_sim_{name}"] = float(np.sqrt(np.mean((measured[name] - simulated[name]) ** 2)))
+            bias = measured[name][seen] - simulated[name][seen]
+            self.diagnostics_[f"rmse_sim_{name}"] = float(np.sqrt(np.mean(bias ** 2)))
         if self.options.trace_points:
             idx = downsample(self.nodes_.size, self.options.trace_points)
             self.trace_ = {"time": signals.time[self.nodes_][idx],

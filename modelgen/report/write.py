@@ -13,6 +13,7 @@ import numpy as np
 
 from . import figures as F
 from ..atomic import write_bytes, write_text
+from ..data.validate import READER_COLUMNS
 from .html import FigureItem, render
 
 _BASE_COLUMNS = ["model", "application", "status", "strategy", "reason", "mu_mean", "mu_min", "mu_max"]
@@ -90,11 +91,15 @@ def application_rows(result) -> tuple[list[str], list[dict]]:
 
     Law parameters are in tribometer units (as identified) with the model-unit value in
     ``<name>_model`` for laws that are rescaled (their ``[similarity]``); bands per band
-    output ``band_<output>_lo/hi``; max Re in 1/s.
+    output ``band_<output>_lo/hi``; max Re in 1/s; then the reader's decisions about the
+    application (:data:`~modelgen.data.validate.READER_COLUMNS`: rows trimmed outside the
+    loaded phase, samples bridged, force offset estimated and subtracted, N).
     """
     band_cols, param_cols = _columns(result)
-    rows = [_row(ms, i, rec) for ms in result.models.values() for i, rec in enumerate(ms.records)]
-    return _BASE_COLUMNS + band_cols + param_cols + _TAIL_COLUMNS, rows
+    reader = getattr(result, "reader", {})
+    rows = [{**_row(ms, i, rec), **reader.get(rec.application, {})}
+            for ms in result.models.values() for i, rec in enumerate(ms.records)]
+    return _BASE_COLUMNS + band_cols + param_cols + _TAIL_COLUMNS + list(READER_COLUMNS), rows
 
 
 def applications_csv(result) -> str:

@@ -29,7 +29,7 @@ from sympy.matrices.exceptions import NonInvertibleMatrixError
 from . import expressions
 from ..errors import ModelFileError
 from .similarity import check_similarity
-from .spec import FitSpec, ModelSpec
+from .spec import FitSpec, LawSpec, ModelSpec
 
 #: bump when the derivation changes; part of the on-disk cache key
 SYMBOLIC_VERSION = 1
@@ -152,6 +152,38 @@ def _real(name: str) -> sp.Symbol:
     return sp.Symbol(name, real=True)
 
 
+def friction_law(law: LawSpec) -> tuple[FrictionLaw, dict]:
+    """The friction law of a law file alone in sympy, and its namespace (name -> expression).
+
+    Parameters, inputs and states are real symbols named as in the file; definitions are
+    expanded in place; the law file's facts (outputs, bands, similarity, fit settings,
+    units, defaults) come along, and the similarity declaration is checked. Used by
+    :func:`derive` (which applies a composed model's default overrides) and by anything
+    that needs the law without a mechanics (e.g. the synthetic procedure generator).
+    """
+    params = tuple(_real(name) for name in law.parameters)
+    inputs = tuple(_real(name) for name in law.inputs)
+    states = tuple(_real(s.name) for s in law.states)
+    namespace = dict(zip(law.parameters, params))
+    namespace.update(dict(zip(law.inputs, inputs)))
+    namespace.update({s.name: sym for s, sym in zip(law.states, states)})
+    law_defs = {}
+    for name, q in law.definitions.items():
+        namespace[name] = law_defs[name] = expressions.to_sympy(q.tree, namespace)
+    rates = sp.Matrix([expressions.to_sympy(s.rate, namespace) for s in law.states]) if states else sp.zeros(0, 1)
+    coefficient = expressions.to_sympy(law.coefficient, namespace)
+    law_obj = FrictionLaw(
+        name=law.name, title=law.title, params=params, states=states, inputs=inputs, rates=rates,
+        coefficient=coefficient, measured=dict(law.measured), definitions=law_defs,
+        outputs=_outputs(law, namespace, coefficient), bands=tuple(law.bands), similarity=_similarity(law, namespace),
+        fit=law.fit, defaults={name: p.default for name, p in law.parameters.items()},
+        units={**{n: p.unit for n, p in law.parameters.items()}, **{s.name: s.unit for s in law.states}},
+        source=str(law.path),
+    )
+    check_similarity(law_obj)
+    return law_obj, namespace
+
+
 def derive(spec: ModelSpec) -> SymbolicModel:
     """Derive the :class:`SymbolicModel` of a composed model spec."""
     mech, law = spec.mechanics, spec.law
@@ -175,26 +207,10 @@ def derive(spec: ModelSpec) -> SymbolicModel:
     # positive stand-ins for contact quantities declared "> 0" (steady-sliding branch)
     positive = {name: sp.Symbol(f"{name}__pos", positive=True) for name in _positive_contact(mech, law)}
 
-    ns_law = {name: psym[name] for name in law.parameters}
-    ns_law.update(dict(zip(law.inputs, inputs)))
-    ns_law.update({s.name: sym for s, sym in zip(law.states, fstates)})
-    law_defs = {}
-    for name, q in law.definitions.items():
-        ns_law[name] = law_defs[name] = expressions.to_sympy(q.tree, ns_law)
-    rates_law = sp.Matrix([expressions.to_sympy(s.rate, ns_law) for s in law.states]) if fstates else sp.zeros(0, 1)
-    coefficient_law = expressions.to_sympy(law.coefficient, ns_law)
-    definitions.update(law_defs)
-
-    law_obj = FrictionLaw(
-        name=law.name, title=law.title, params=tuple(psym[n] for n in law.parameters), states=fstates,
-        inputs=inputs, rates=rates_law, coefficient=coefficient_law, measured=dict(law.measured),
-        definitions=law_defs, outputs=_outputs(law, ns_law, coefficient_law), bands=tuple(law.bands),
-        similarity=_similarity(law, ns_law), fit=law.fit,
-        defaults={name: spec.parameters[name].default for name in law.parameters},
-        units={**{n: p.unit for n, p in law.parameters.items()}, **{s.name: s.unit for s in law.states}},
-        source=str(law.path),
-    )
-    check_similarity(law_obj)
+    law_obj, ns_law = friction_law(law)
+    law_obj.defaults = {name: spec.parameters[name].default for name in law.parameters}
+    rates_law, coefficient_law = law_obj.rates, law_obj.coefficient
+    definitions.update(law_obj.definitions)
 
     def mech_expr(tree, contact_values):
         ns = dict(ns_mech)

@@ -44,7 +44,9 @@ class StudyOptions:
     ``n_boot``: bootstrap resamples; ``mc``: Monte Carlo samples per model (0 = off);
     ``bootstrap_method``: resampling of the applications (:data:`.bootstrap.METHODS`);
     ``chunk_size``: applications per executor task; ``backend``: evaluator backend;
-    ``example_application``: application shown in the bias figures (None = first usable)."""
+    ``example_application``: application shown in the bias figures (None = first usable);
+    ``read_options``: how the reader prepares each application (a
+    :class:`~modelgen.data.options.ReadOptions`, a mapping of its fields, or None)."""
 
     models: tuple[str, ...] = DEFAULT_MODELS
     alphas: tuple[float, ...] = fuzzy.DEFAULT_ALPHAS
@@ -57,6 +59,7 @@ class StudyOptions:
     backend: str = "auto"
     example_application: int | None = None
     fit_options: dict | None = None
+    read_options: object = None
 
 
 @dataclass
@@ -105,6 +108,7 @@ class StudyResult:
     mean_cof: np.ndarray
     example: dict
     application_ids: np.ndarray
+    reader: dict = field(default_factory=dict)   # application id -> the reader's decisions
 
 
 def label_of(model) -> str:
@@ -348,8 +352,9 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
     with stages.stage("bias example"):
         example = _example(apps, studies, options)
     summary = _summary(summaries, path, data is None, procedure, apps, scales, models, options, executor, stages)
+    reader = {a.id: a.decisions() for a in procedure.index}
     return StudyResult(summary, studies, _mean_cof(apps, by_model), example,
-                       np.array([int(a.id) for a in apps], dtype=np.int64))
+                       np.array([int(a.id) for a in apps], dtype=np.int64), reader)
 
 
 def _load_models(options: StudyOptions, stages: Stages):
@@ -373,7 +378,8 @@ def _load_data(data, columns, options: StudyOptions, models: dict, stages: Stage
 
     with stages.stage("data"):
         path = Path(data) if data is not None else default_procedure()
-        procedure = open_procedure(path, columns)
+        procedure = open_procedure(path, columns, options.read_options)
+        procedure.require_usable()
         apps = list(procedure.applications())
         scales = {n: _scaling(apps, m, options.backend) for n, m in models.items()
                   if _needs_scaling(law_of(m))}
@@ -423,13 +429,11 @@ def _with_shared_values(law, apps, options: StudyOptions):
 
 
 def _require_usable(studies: dict, path) -> None:
-    from ..errors import UserError
+    from ..data.reasons import no_usable
 
     for n, ms in studies.items():
         if not np.isfinite(ms.nominal).any():
-            reasons = sorted({r.reason for r in ms.records})[:3]
-            raise UserError(f"{n}: no usable application out of {len(ms.records)} "
-                            f"({'; '.join(reasons) or 'no applications'})", source=str(path))
+            raise no_usable(len(ms.records), [r.reason for r in ms.records], source=str(path), prefix=f"{n}: ")
 
 
 def _mean_cof(apps, by_model: dict) -> np.ndarray:
