@@ -379,7 +379,7 @@ def test_scaling_paths_raise_the_same_line(unusable):
         scaling.reference_power(unusable)
     with pytest.raises(UserError, match="no reference power"):
         scaling.reference_power(np.array([np.nan, np.inf]))
-    with pytest.raises(UserError, match="reference powers must be positive"):
+    with pytest.raises(UserError, match="matched quantities must be positive"):
         scaling.scale_factor(7.5, float("nan"))
 
 
@@ -391,14 +391,14 @@ def test_fit_failing_every_application_writes_the_table_then_stops(tmp_path, cap
     from modelgen.identify import fit as fit_module
 
     path = write(tmp_path / "ok.parquet", procedure(n_apps=2))
-    real = fit_module.fit_application
+    real = fit_module.estimate
 
-    def failing(app, law, options=None):
-        result = real(app, law, options)
-        result.status, result.reason = "failed", "the fitted law diverges when simulated over the application"
-        return result
+    def failing(app, law, options=None, signals=None):
+        est = real(app, law, options, signals)
+        est.status_, est.reason_ = "failed", "the fitted law diverges when simulated over the application"
+        return est
 
-    with mock.patch.object(fit_module, "fit_application", failing):
+    with mock.patch.object(fit_module, "estimate", failing):
         assert main(["fit", "--data", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "hoffmann_ostermeyer: no usable application out of 2 (reasons: the fitted law " \
