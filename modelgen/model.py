@@ -4,13 +4,17 @@ A :class:`Model` is the checked spec of a composed model file plus, derived lazi
 :class:`~modelgen.symbolic.derive.SymbolicModel`. Derivations are cached on disk under
 ``paths.cache_dir()/symbolic`` keyed by the hash of the model files, the symbolic code
 (version and source hash) and the sympy version, so only the first load of a model pays for sympy.
+A cache entry that does not unpickle or holds anything but this model's derivation is
+derived again with a warning.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import pickle
 import tomllib
+import warnings
 from pathlib import Path
 
 from . import paths
@@ -86,16 +90,22 @@ def shipped_models() -> list[str]:
 def resolve(name_or_path) -> Path:
     """Path of a shipped model name or of a user's model file."""
     text = str(name_or_path)
+    shown = text if len(text) <= 80 else text[:79] + "…"
     looks_like_path = isinstance(name_or_path, Path) or text.endswith(".toml") or os.sep in text
     if looks_like_path:
         path = Path(text).expanduser()
-        if not path.is_file():
-            raise UserError("model file not found", source=text)
+        try:
+            found = path.is_file()
+        except (OSError, ValueError) as exc:  # name too long, NUL character, ...
+            raise UserError(f"not a usable model file path ({getattr(exc, 'strerror', None) or exc})",
+                            source=shown) from None
+        if not found:
+            raise UserError("model file not found (or not a regular file)", source=shown)
         return path
     path = paths.models_dir() / f"{text}.toml"
     if text in shipped_models():
         return path
-    raise UserError(f"unknown model {text!r}; shipped models: {', '.join(shipped_models())} "
+    raise UserError(f"unknown model {shown!r}; shipped models: {', '.join(shipped_models())} "
                     "(or give the path of a .toml model file)")
 
 
@@ -122,19 +132,40 @@ def cache_path(spec: ModelSpec) -> Path:
     return paths.cache_dir() / "symbolic" / key
 
 
+def _read_cached(path: Path, spec: ModelSpec):
+    """The cached derivation at ``path``, or None (missing; corrupt: warned about and removed).
+
+    A corrupt entry is one that does not unpickle (truncated, garbled) or holds something
+    other than the :class:`SymbolicModel` of this spec (name and parameters compared).
+    """
+    from .symbolic.derive import SymbolicModel
+
+    if not path.is_file():
+        return None
+    try:
+        with path.open("rb") as handle:
+            symbolic = pickle.load(handle)
+        why = "" if isinstance(symbolic, SymbolicModel) else f"it holds a {type(symbolic).__name__}"
+        if not why and (symbolic.name != spec.name or symbolic.parameter_names != tuple(spec.parameters)):
+            why = "it holds the derivation of another model"
+    except Exception as exc:  # truncated, garbled, from an incompatible version
+        why = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'unreadable'}"
+    if not why:
+        return symbolic
+    warnings.warn(f"modelgen: cache entry {path} is corrupt ({why}); deriving the model again", RuntimeWarning,
+                  stacklevel=4)
+    with contextlib.suppress(OSError):
+        path.unlink()
+    return None
+
+
 def _derive_cached(spec: ModelSpec):
     from .symbolic.derive import derive
 
     path = cache_path(spec)
     if str(path) in _MEMORY:
         return _MEMORY[str(path)]
-    symbolic = None
-    if path.is_file():
-        try:
-            with path.open("rb") as handle:
-                symbolic = pickle.load(handle)
-        except Exception:  # a stale or truncated cache entry is rebuilt
-            symbolic = None
+    symbolic = _read_cached(path, spec)
     if symbolic is None:
         symbolic = derive(spec)
         try:

@@ -76,7 +76,7 @@ def test_refused_syntax_names_key_and_token(files, expression, token):
 def test_allowed_functions_parse():
     tree = parse("abs(x)*sign(x) + exp(x) - log(x)/sqrt(x) + tanh(x)**2 + sin(x)*cos(x) + min(x, 1) - max(x, 1, 2)",
                  source="f", key="k", names={"x"})
-    assert tree[0] == "sub"
+    assert tree[0] == "add" and len(tree[1]) == 7  # one flat sum of seven terms
 
 
 def test_malformed_toml_is_one_line(files):
@@ -189,7 +189,7 @@ def test_huge_constant_powers_are_refused_before_sympy_sees_them():
         with pytest.raises(ModelFileError) as info:
             parse(text, source="f.toml", key="definitions.K", names={"k1"})
         assert "definitions.K" in str(info.value)
-    assert parse("2**3*k1", source="f", key="k", names={"k1"}) == ("mul", ("num", "8"), ("name", "k1"))
+    assert parse("2**3*k1", source="f", key="k", names={"k1"}) == ("mul", (("num", "8"), ("name", "k1")))
 
 
 def test_keyword_and_underscore_names_are_refused(files):

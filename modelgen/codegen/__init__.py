@@ -11,11 +11,16 @@ from pathlib import Path
 
 def generate_model(model, out_dir) -> list[Path]:
     """Derive (if needed), build the IR, render and write ``out_dir/<files>``."""
+    from ..errors import ModelFileError
     from .ir import build_ir
     from .render import input_hash, render, write_files
 
     digest = input_hash(model.spec.files)
-    return write_files(render(build_ir(model.symbolic), digest), Path(out_dir))
+    try:
+        texts = render(build_ir(model.symbolic), digest)
+    except NotImplementedError as exc:  # a function the printers cannot emit
+        raise ModelFileError(f"cannot generate code: {str(exc).splitlines()[0]}", source=str(model.path)) from None
+    return write_files(texts, Path(out_dir))
 
 
 def check(model, out_dir) -> list[Path]:

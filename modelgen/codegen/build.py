@@ -5,6 +5,11 @@ the flags, so a changed input never reuses a stale build. Each attempt compiles 
 own temporary file and is moved into place with :func:`os.replace`, so concurrent
 processes never load a half-written library. Loading is by absolute path.
 
+Beside every library ``<lib>.sha256`` records its size and sha256, written before the
+library is moved into place. A cached library whose bytes no longer match (truncated,
+garbage, written by something else) or that lacks its record is rebuilt with a warning,
+never loaded; so is one that fails to load or lacks an entry point (:func:`load_checked`).
+
 The compiler is ``$CC`` (default ``cc``); OpenMP is used when the compiler accepts
 ``-fopenmp`` and silently dropped otherwise.
 """
@@ -19,10 +24,11 @@ import platform
 import shlex
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 from .. import paths
-from ..atomic import atomic_path
+from ..atomic import atomic_path, write_text
 from ..errors import BuildError
 
 BASE_FLAGS = ("-O2", "-fPIC", "-shared", "-fno-math-errno", "-std=c99", "-D_DEFAULT_SOURCE")
@@ -68,6 +74,28 @@ def _inputs(sources: list[Path], include: list[Path]) -> set[Path]:
     return found
 
 
+def _record_path(library: Path) -> Path:
+    return library.with_name(library.name + ".sha256")
+
+
+def _fingerprint(path: Path) -> str:
+    data = Path(path).read_bytes()
+    return f"{len(data)} {hashlib.sha256(data).hexdigest()}"
+
+
+def verify(library: Path) -> str:
+    """"" when ``library`` matches its size-and-hash record, else what is wrong with it."""
+    try:
+        recorded = _record_path(library).read_text().strip()
+    except OSError:
+        return "no integrity record"
+    try:
+        actual = _fingerprint(library)
+    except OSError as exc:
+        return f"unreadable ({exc.strerror})"
+    return "" if actual == recorded else "size or sha256 differs from its record"
+
+
 def _compile(sources: list[Path], include: list[Path], flags: tuple[str, ...], target: Path) -> None:
     with atomic_path(target, fsync=False) as tmp:
         args = [*compiler(), *flags, *[f"-I{p}" for p in include], *map(str, sources), "-o", str(tmp), *LIBS]
@@ -77,13 +105,28 @@ def _compile(sources: list[Path], include: list[Path], flags: tuple[str, ...], t
             raise BuildError(f"cannot run the C compiler ({' '.join(args)}): {exc}") from exc
         if result.returncode != 0:
             raise BuildError(f"compiling {', '.join(s.name for s in sources)} failed:\n{result.stderr.strip()}")
+        write_text(_record_path(target), _fingerprint(tmp) + "\n", fsync=False)
+
+
+def discard(library: Path, why: str) -> None:
+    """Warn that a cached library is corrupt and remove it (and its record)."""
+    warnings.warn(f"modelgen: cached library {library} is corrupt ({why}); rebuilding it", RuntimeWarning,
+                  stacklevel=3)
+    for path in (library, _record_path(library)):
+        try:
+            path.unlink()
+        except FileNotFoundError:
+            pass
+        except OSError as exc:
+            raise BuildError(f"cannot remove the corrupt cached library {path}: {exc.strerror}") from None
 
 
 def build(name: str, sources: list[Path], include: list[Path] = ()) -> Path:
     """Compile ``sources`` into a cached shared library and return its absolute path.
 
-    Tries with OpenMP first, then without. Raises :class:`BuildError` (with the
-    compiler's message) when no compiler is usable or both attempts fail.
+    A cached library that fails :func:`verify` is rebuilt (with a warning). Tries with
+    OpenMP first, then without. Raises :class:`BuildError` (with the compiler's
+    message) when no compiler is usable or both attempts fail.
     """
     sources = [Path(s).resolve() for s in sources]
     include = [Path(p).resolve() for p in include]
@@ -91,13 +134,34 @@ def build(name: str, sources: list[Path], include: list[Path] = ()) -> Path:
     for flags in (BASE_FLAGS + OPENMP_FLAGS, BASE_FLAGS):
         target = library_path(name, sources, flags, include)
         if target.is_file():
-            return target
+            why = verify(target)
+            if not why:
+                return target
+            discard(target, why)
         try:
             _compile(sources, include, flags, target)
             return target
         except BuildError as exc:
             errors.append(str(exc))
     raise BuildError(errors[-1] if len(set(errors)) == 1 else "\n".join(errors))
+
+
+def load_checked(name: str, sources: list[Path], include: list[Path], symbols: dict[str, list]):
+    """Build (or find) and load a library and declare ``symbols`` (name -> argtypes).
+
+    A library that verifies but still fails to load or lacks a symbol is discarded and
+    built once more. Returns ``(path, lib, functions)``.
+    """
+    for attempt in (1, 2):
+        path = build(name, sources, include)
+        try:
+            lib = load(path)
+            return path, lib, {symbol: declare(lib, symbol, argtypes) for symbol, argtypes in symbols.items()}
+        except (BuildError, AttributeError) as exc:
+            if attempt == 2:
+                raise BuildError(f"cannot load the freshly built library {path}: {exc}") from None
+            discard(path, str(exc).splitlines()[0])
+    raise AssertionError("unreachable")
 
 
 def load(path: Path) -> ctypes.CDLL:
@@ -125,12 +189,9 @@ def declare(lib: ctypes.CDLL, name: str, argtypes: list, restype=None):
 def kernel() -> ctypes.CDLL:
     """The stand-alone eigen kernel (``csrc/mg_eig.c``) with its batch entry points declared."""
     csrc = paths.csrc_dir()
-    lib = load(build("mg_eig", [csrc / "mg_eig.c"], [csrc]))
-    declare(lib, "mg_eigvals_batch", [_LONG, _INT, _VOID, _VOID, _VOID])
-    declare(lib, "mg_max_real_batch", [_LONG, _INT, _VOID, _VOID])
-    declare(lib, "mg_max_real2_batch", [_LONG, _INT, _VOID, _VOID])
-    declare(lib, "mg_hurwitz_batch", [_LONG, _INT, _VOID, _VOID])
-    declare(lib, "mg_poly_roots_batch", [_LONG, _INT, _VOID, _VOID, _VOID])
-    declare(lib, "mg_set_threads", [_INT])
+    symbols = {"mg_eigvals_batch": [_LONG, _INT, _VOID, _VOID, _VOID], "mg_max_real_batch": [_LONG, _INT, _VOID, _VOID],
+               "mg_max_real2_batch": [_LONG, _INT, _VOID, _VOID], "mg_hurwitz_batch": [_LONG, _INT, _VOID, _VOID],
+               "mg_poly_roots_batch": [_LONG, _INT, _VOID, _VOID, _VOID], "mg_set_threads": [_INT]}
+    _, lib, _ = load_checked("mg_eig", [csrc / "mg_eig.c"], [csrc], symbols)
     declare(lib, "mg_get_threads", [], _INT)
     return lib

@@ -11,6 +11,11 @@ shipped one and their header hash matches the current inputs; otherwise they are
 the cache). The C backend compiles the generated source with the eigen kernel; with
 ``backend="auto"`` a failed build warns once and falls back to NumPy.
 
+Cache entries are checked on load: a generated file whose content hash no longer
+matches its text, a module that fails to import or lacks one of :data:`REQUIRED`, and a
+compiled library that fails its integrity record (:mod:`.build`) are regenerated or
+rebuilt with a warning, never used.
+
 Parameters are a mapping name -> scalar or 1-D array (see
 :func:`modelgen.parameters.broadcast`). Shapes: N parameter sets, ``n`` MAD
 coordinates, ``n_finite`` finite eigenvalues, ``n_states`` first-order states.
@@ -19,7 +24,6 @@ coordinates, ``n_finite`` finite eigenvalues, ``n_states`` first-order states.
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import importlib.util
 import sys
 import warnings
@@ -27,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import paths
+from .. import paths, staleness
 from ..errors import BuildError, UserError
 from ..evaluator import Evaluator, sort_descending
 from . import numeric, render
@@ -49,30 +53,87 @@ def cache_folder(model) -> Path:
     return paths.cache_dir() / "generated" / f"{render.c_identifier(model.name)}-{digest[:16]}"
 
 
+#: names every generated NumPy module defines (checked on load)
+REQUIRED = ("PARAMETERS", "DEFAULTS", "MAD_COORDS", "STATES", "N_FINITE", "REASONS", "LAW_PARAMETERS",
+            "LAW_STATES", "LAW_INPUTS", "point", "equilibrium", "matrices", "state_matrix", "char_poly", "rhs",
+            "jacobian", "law_rates")
+
+
+class CorruptEntry(Exception):
+    """A generated file in the cache cannot be used as it is (regenerate it)."""
+
+
+def _warn_corrupt(where, why: str) -> None:
+    warnings.warn(f"modelgen: cache entry {where} is corrupt ({why}); regenerating it", RuntimeWarning, stacklevel=4)
+
+
 def generated_location(model) -> Path:
-    """Folder with up-to-date generated files for ``model`` (generating into the cache if needed)."""
+    """Folder with up-to-date generated files for ``model`` (generating into the cache if needed).
+
+    A cached file with the current inputs hash whose content no longer matches its own
+    hash is regenerated with a warning.
+    """
     shipped = paths.generated_dir() / model.name
     if is_shipped(model) and not render.stale_files(model.name, model.spec.files, shipped):
         return shipped
     target = cache_folder(model)
-    if render.stale_files(model.name, model.spec.files, target):
-        from . import generate_model
-
-        generate_model(model, target)
+    stale = render.stale_files(model.name, model.spec.files, target)
+    if stale:
+        digest = render.input_hash(model.spec.files)
+        corrupt = [path for path in stale if path.exists() and render.header_hash(path) == digest]
+        if corrupt:
+            _warn_corrupt(corrupt[0], "its text does not match its content hash")
+        _regenerate(model, target)
     return target
 
 
+def _regenerate(model, folder: Path) -> None:
+    from . import generate_model
+
+    module = folder / render.output_names(model.name)["numpy/model.py.j2"]
+    try:
+        Path(importlib.util.cache_from_source(str(module))).unlink()
+    except (FileNotFoundError, NotImplementedError, ValueError):
+        pass
+    generate_model(model, folder)
+
+
 def _load_module(folder: Path, name: str):
+    """Import the generated NumPy module of ``name`` from ``folder``; :class:`CorruptEntry` if unusable."""
     path = folder / render.output_names(name)["numpy/model.py.j2"]
-    key = hashlib.sha256(f"{path.resolve()}:{render.header_hash(path)}".encode()).hexdigest()[:16]
-    module_name = f"modelgen_generated.{render.c_identifier(name)}_{key}"
+    digest = staleness.content_hash(path)
+    if digest is None:
+        raise CorruptEntry(f"{path}: missing, or its text does not match its content hash")
+    module_name = f"modelgen_generated.{render.c_identifier(name)}_{digest[:16]}"
     if module_name in sys.modules:
         return sys.modules[module_name]
     spec = importlib.util.spec_from_file_location(module_name, path)
     module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    try:
+        spec.loader.exec_module(module)
+    except Exception as exc:  # garbled text or bytecode: regenerate, never a traceback
+        raise CorruptEntry(f"{path}: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}") \
+            from None
+    missing = [attr for attr in REQUIRED if not hasattr(module, attr)]
+    if missing:
+        raise CorruptEntry(f"{path}: defines no {missing[0]!r}")
     sys.modules[module_name] = module
     return module
+
+
+def load_generated(model) -> tuple[Path, object]:
+    """``(folder, module)`` of the model's generated code, regenerating a corrupt cache entry once."""
+    folder = generated_location(model)
+    try:
+        return folder, _load_module(folder, model.name)
+    except CorruptEntry as exc:
+        _warn_corrupt(folder, str(exc))
+    folder = cache_folder(model)
+    _regenerate(model, folder)
+    try:
+        return folder, _load_module(folder, model.name)
+    except CorruptEntry as exc:
+        raise BuildError(f"freshly generated code cannot be loaded: {exc}") from None
 
 
 _P = ctypes.c_void_p
@@ -92,12 +153,14 @@ class CLibrary:
     def __init__(self, folder: Path, name: str):
         from . import build
 
-        ident = render.c_identifier(name)
+        prefix = render.c_prefix(name)
         csrc = paths.csrc_dir()
-        self.path = build.build(ident, [folder / f"{name}.c", csrc / "mg_eig.c"], [folder, csrc])
-        lib = build.load(self.path)
-        self.fn = {key: build.declare(lib, f"{ident}_{key}", argtypes) for key, argtypes in _SIGNATURES.items()}
-        self.lib = lib
+        # only the kernel's folder is an include path: a model named like a system header
+        # (math.h) cannot shadow it; the generated header is found beside its source
+        symbols = {f"{prefix}_{key}": argtypes for key, argtypes in _SIGNATURES.items()}
+        self.path, self.lib, functions = build.load_checked(
+            render.c_identifier(name), [folder / f"{name}.c", csrc / "mg_eig.c"], [csrc], symbols)
+        self.fn = {key: functions[f"{prefix}_{key}"] for key in _SIGNATURES}
 
 
 def _ptr(array: np.ndarray) -> int:
@@ -107,10 +170,10 @@ def _ptr(array: np.ndarray) -> int:
 class GeneratedEvaluator(Evaluator):
     """What both generated backends share: the generated module's names, sizes, checks."""
 
-    def __init__(self, model, folder: Path):
+    def __init__(self, model, folder: Path, module=None):
         self.model = model
         self.folder = folder
-        self.module = _load_module(folder, model.name)
+        self.module = module if module is not None else _load_module(folder, model.name)
         m = self.module
         self.parameter_names = tuple(m.PARAMETERS)
         defaults = getattr(model, "parameters", None) or dict(zip(m.PARAMETERS, m.DEFAULTS))
@@ -282,8 +345,8 @@ class CEvaluator(GeneratedEvaluator):
 
     backend = "c"
 
-    def __init__(self, model, folder: Path, library: CLibrary):
-        super().__init__(model, folder)
+    def __init__(self, model, folder: Path, library: CLibrary, module=None):
+        super().__init__(model, folder, module)
         self.library = library
         self._fn = library.fn
 
@@ -376,6 +439,6 @@ def make_evaluator(model, backend: str = "auto") -> GeneratedEvaluator:
     """Evaluator for ``model`` on ``backend`` ("auto" | "c" | "numpy")."""
     if backend not in BACKENDS:
         raise UserError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
-    folder = generated_location(model)
+    folder, module = load_generated(model)
     library = _library(model, folder, backend)
-    return CEvaluator(model, folder, library) if library else NumpyEvaluator(model, folder)
+    return CEvaluator(model, folder, library, module) if library else NumpyEvaluator(model, folder, module)

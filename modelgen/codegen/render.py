@@ -51,10 +51,20 @@ def header_hash(path: Path) -> str | None:
     return staleness.recorded_hash(Path(path))
 
 
+#: prefix of every external C symbol of generated code (``mgm_<model>_max_real``); the
+#: eigen kernel's symbols start with ``mg_`` (csrc/mg_eig.h), so the two sets cannot meet
+C_PREFIX = "mgm_"
+
+
 def c_identifier(name: str) -> str:
     """A C identifier made from a model name (non-word characters become ``_``)."""
-    ident = re.sub(r"\W", "_", name)
+    ident = re.sub(r"\W", "_", name, flags=re.ASCII)
     return ident if re.match(r"[A-Za-z_]", ident) else "m_" + ident
+
+
+def c_prefix(name: str) -> str:
+    """Prefix of the generated C functions of model ``name``: ``mgm_<identifier>``."""
+    return C_PREFIX + c_identifier(name)
 
 
 def output_names(name: str) -> dict[str, str]:
@@ -77,17 +87,21 @@ def environment() -> jinja2.Environment:
 
 
 def render(ir, digest: str) -> dict[str, str]:
-    """Render every template of every backend for ``ir``: file name -> text."""
+    """Render every template of every backend for ``ir``: file name -> text (content-sealed).
+
+    A function a backend's printer does not know raises sympy's
+    ``PrintMethodNotImplementedError`` (a ``NotImplementedError``).
+    """
     env = environment()
-    ident = c_identifier(ir.name)
+    ident, prefix = c_identifier(ir.name), c_prefix(ir.name)
     texts = {}
     for backend in all_backends().values():
         printer = backend.printer()
         fn = {name: statements(f, printer) for name, f in ir.functions.items()}
         for template, pattern in backend.templates.items():
             context = dict(ir=ir, input_hash=digest, header=backend.header(template, digest), fn=fn,
-                           p=ident, P=ident.upper(), guard=f"MODELGEN_{ident.upper()}_H")
-            texts[pattern.format(name=ir.name)] = env.get_template(template).render(**context)
+                           p=prefix, P=prefix.upper(), guard=f"MODELGEN_{ident.upper()}_H")
+            texts[pattern.format(name=ir.name)] = staleness.seal(env.get_template(template).render(**context))
     return texts
 
 

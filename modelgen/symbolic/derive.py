@@ -14,8 +14,18 @@ From the parsed files this module builds
 
 Declared conditions ``Q > 0`` on a contact quantity ``Q`` (``F_n > 0``, ``v_r > 0``) are
 assumptions of the steady-sliding branch: equilibrium and linearisation treat ``Q`` as
-a positive symbol, so ``abs(F_n*v_r)`` becomes ``F_n*v_r`` and ``sign(...)`` becomes 1.
-The nonlinear ``rhs`` keeps the expressions as written.
+a positive symbol (a :class:`sympy.Dummy`, so it can never meet a user's name), so
+``abs(F_n*v_r)`` becomes ``F_n*v_r`` and ``sign(...)`` becomes 1. The nonlinear ``rhs``
+keeps the expressions as written.
+
+Checks, each a one-line :class:`ModelFileError` naming the file and the key: an
+expression that is not finite as written (``1/(k-k)``, ``log(k-k)``); at the default
+parameters, a definition or mass that is complex or not finite, a mass that is not
+positive, a steady state that is complex or not finite, and a non-finite or complex
+entry of M, D, K or A (named by the equation of its row); an equation that reduces to a
+condition on the parameters alone at rest (``rate = "alpha + 0*mu"``: no steady state)
+or an unknown that no equation fixes. Anything sympy raises on a model is reported the
+same way instead of a traceback.
 """
 
 from __future__ import annotations
@@ -105,10 +115,48 @@ class SymbolicModel:
         return sub
 
 
+#: expressions whose full expansion would have more terms than this are not expanded
+#: (cancel, expand): (x + y + z + ...)**n grows combinatorially and would stall the derivation
+MAX_EXPANSION = 400
+_PEAK = {"terms": 0}
+
+
+def expansion_terms(expr, cap: int = 10**9) -> int:
+    """Upper estimate of the number of terms of ``expand(expr)`` (iterative, capped at ``cap``).
+
+    Sums add, products multiply, a power of a sum with integer exponent ``e`` gives the
+    multinomial count ``C(n + |e| - 1, |e|)``; everything else counts as one term.
+    """
+    order, stack = [], [expr]
+    while stack:
+        node = stack.pop()
+        order.append(node)
+        if isinstance(node, (sp.Add, sp.Mul, sp.Pow)):
+            stack.extend(node.args)
+    size: dict = {}
+    for node in reversed(order):
+        if isinstance(node, sp.Add):
+            value = sum(size[a] for a in node.args)
+        elif isinstance(node, sp.Mul):
+            value = math.prod(size[a] for a in node.args)
+        elif isinstance(node, sp.Pow) and node.exp.is_Integer and size[node.base] > 1:
+            e = abs(int(node.exp))
+            value = math.comb(size[node.base] + e - 1, e) if e < 10**4 else cap
+        else:
+            value = 1
+        size[node] = min(value, cap)
+    return size[expr]
+
+
 def _tidy(expr):
-    """Cheap canonical form: cancel rational structure (no trig/hyperbolic simplification)."""
+    """Cheap canonical form: cancel rational structure (no trig/hyperbolic simplification).
+
+    Expressions that would expand to more than :data:`MAX_EXPANSION` terms are left as they are.
+    """
     if isinstance(expr, sp.MatrixBase):
         return expr.applyfunc(_tidy)
+    if expansion_terms(expr) > MAX_EXPANSION:
+        return expr
     try:
         return sp.factor_terms(sp.cancel(expr))
     except (sp.PolynomialError, TypeError, NotImplementedError):
@@ -119,9 +167,86 @@ def _real(name: str) -> sp.Symbol:
     return sp.Symbol(name, real=True)
 
 
+class _Where:
+    """Where each expression of a model comes from: (file, key) for messages."""
+
+    def __init__(self, spec: ModelSpec):
+        mech, law = spec.mechanics, spec.law
+        self.mech, self.law = str(mech.path), str(law.path)
+        self.coordinate = {c.name: (self.mech, f"coordinates.{c.name}.force") for c in mech.coordinates}
+        self.coordinate.update({a.name: (self.mech, f"algebraic.{a.name}.residual") for a in mech.algebraic})
+        self.coordinate.update({st.name: (self.law, f"states.{st.name}.rate") for st in law.states})
+
+    def of(self, name) -> tuple[str, str]:
+        """(file, key) of the equation of MAD coordinate or state ``name``."""
+        return self.coordinate[str(name)]
+
+
+def _fail(where: tuple[str, str], message: str) -> ModelFileError:
+    return ModelFileError(f"key {where[1]!r}: {message}", source=where[0])
+
+
+def _short(expr, limit: int = 80) -> str:
+    text = str(expr)
+    return text if len(text) <= limit else text[:limit - 1] + "…"
+
+
+def _finite(expr, where: tuple[str, str]):
+    """``expr`` itself, or a one-line error when sympy made it infinite or undefined."""
+    if isinstance(expr, sp.MatrixBase):
+        for entry in expr:
+            _finite(entry, where)
+        return expr
+    if expr.has(sp.zoo, sp.nan, sp.oo, -sp.oo):
+        raise _fail(where, f"the expression is not finite for any parameters ({_short(expr)}: a division by "
+                           "zero, log(0) or similar)")
+    return expr
+
+
+def _number(expr, values: dict):
+    """Complex value of ``expr`` at ``values`` (symbol -> number), or None when symbols remain."""
+    value = sp.sympify(expr).xreplace(values)
+    if value.free_symbols:
+        return None
+    try:
+        return complex(sp.N(value))
+    except (TypeError, ValueError, ZeroDivisionError):
+        return complex(float("nan"))
+
+
+def _bad(value: complex | None) -> str:
+    """"" for a finite real number (or None: not evaluable), else what is wrong with it."""
+    if value is None:
+        return ""
+    if not (math.isfinite(value.real) and math.isfinite(value.imag)):
+        return "not finite"
+    if abs(value.imag) > 1e-12 * max(1.0, abs(value.real)):
+        return f"complex ({value.real:.6g}{value.imag:+.6g}j)"
+    return ""
+
+
 def derive(spec: ModelSpec) -> SymbolicModel:
-    """Derive the :class:`SymbolicModel` of a composed model spec."""
+    """Derive the :class:`SymbolicModel` of a composed model spec.
+
+    Raises :class:`ModelFileError` (one line, file and key) for a model that cannot be
+    derived; an unexpected failure inside sympy is reported the same way.
+    """
+    try:
+        return _derive(spec)
+    except ModelFileError:
+        raise
+    except RecursionError:
+        raise ModelFileError("the model's expressions are too deeply nested to derive", source=str(spec.path)) \
+            from None
+    except Exception as exc:  # sympy on unusual input: a message, not a traceback
+        raise ModelFileError(f"the derivation failed: {type(exc).__name__}: {_short(exc, 160)}",
+                             source=str(spec.path)) from exc
+
+
+def _derive(spec: ModelSpec) -> SymbolicModel:
     mech, law = spec.mechanics, spec.law
+    where = _Where(spec)
+    mech_file, law_file = where.mech, where.law
     params = tuple(_real(name) for name in spec.parameters)
     psym = dict(zip(spec.parameters, params))
     coords = tuple(_real(c.name) for c in mech.coordinates)
@@ -135,21 +260,34 @@ def derive(spec: ModelSpec) -> SymbolicModel:
     # mechanics namespace: definitions expand in place
     ns_mech = {name: psym[name] for name in mech.parameters}
     ns_mech.update({c.name: s for c, s in zip(mech.coordinates, coords)})
+    defaults = {psym[name]: p.default for name, p in spec.parameters.items()}
+    at_defaults = {symbol: sp.Float(value) for symbol, value in defaults.items()}
+
+    def checked(tree, namespace, source, key, velocities=None):
+        """The sympy form of a tree; finite as written, and finite and real at the defaults."""
+        expr = _finite(expressions.to_sympy(tree, namespace, velocities), (source, key))
+        problem = _bad(_number(expr, at_defaults))
+        if problem:
+            raise _fail((source, key), f"the value at the default parameters is {problem}")
+        return expr
+
     definitions = {}
     for name, q in mech.definitions.items():
-        ns_mech[name] = definitions[name] = expressions.to_sympy(q.tree, ns_mech, vel_of)
-    contact = {name: expressions.to_sympy(q.tree, ns_mech, vel_of) for name, q in mech.contact.items()}
+        ns_mech[name] = definitions[name] = checked(q.tree, ns_mech, mech_file, f"definitions.{name}", vel_of)
+    contact = {name: checked(q.tree, ns_mech, mech_file, f"contact.{name}", vel_of)
+               for name, q in mech.contact.items()}
     # positive stand-ins for contact quantities declared "> 0" (steady-sliding branch)
-    positive = {name: sp.Symbol(f"{name}__pos", positive=True) for name in _positive_contact(mech, law)}
+    positive = {name: sp.Dummy(name, positive=True) for name in _positive_contact(mech, law)}
 
     ns_law = {name: psym[name] for name in law.parameters}
     ns_law.update(dict(zip(law.inputs, inputs)))
     ns_law.update({s.name: sym for s, sym in zip(law.states, fstates)})
     law_defs = {}
     for name, q in law.definitions.items():
-        ns_law[name] = law_defs[name] = expressions.to_sympy(q.tree, ns_law)
-    rates_law = sp.Matrix([expressions.to_sympy(s.rate, ns_law) for s in law.states]) if fstates else sp.zeros(0, 1)
-    coefficient_law = expressions.to_sympy(law.coefficient, ns_law)
+        ns_law[name] = law_defs[name] = checked(q.tree, ns_law, law_file, f"definitions.{name}")
+    rates_law = sp.Matrix([checked(s.rate, ns_law, law_file, f"states.{s.name}.rate") for s in law.states]) \
+        if fstates else sp.zeros(0, 1)
+    coefficient_law = checked(law.coefficient, ns_law, law_file, "law.coefficient")
     definitions.update(law_defs)
 
     law_obj = FrictionLaw(
@@ -174,7 +312,12 @@ def derive(spec: ModelSpec) -> SymbolicModel:
         rates = [rate.subs(input_values) for rate in rates_law]
         return forces, residuals, rates, coefficient
 
-    masses = [expressions.to_sympy(c.mass, ns_mech) for c in mech.coordinates]
+    masses = [checked(c.mass, ns_mech, mech_file, f"coordinates.{c.name}.mass") for c in mech.coordinates]
+    _check_masses(mech, masses, at_defaults)
+    for c in mech.coordinates:
+        _finite(mech_expr(c.force, contact), (mech_file, f"coordinates.{c.name}.force"))
+    for a in mech.algebraic:
+        _finite(mech_expr(a.residual, contact), (mech_file, f"algebraic.{a.name}.residual"))
     forces, residuals, rates, coefficient = compose(contact)
     # assumed (steady-sliding) form: contact quantities positive, then expanded
     forces_p, residuals_p, rates_p, _ = compose({**contact, **positive})
@@ -192,24 +335,27 @@ def derive(spec: ModelSpec) -> SymbolicModel:
 
     mad = coords + algebraic + fstates
     eq_syms = tuple(_real(f"{s}_0") for s in mad)
-    defaults = {psym[name]: p.default for name, p in spec.parameters.items()}
     at_rest = {v: 0 for v in velocities}
     equations = [f.subs(at_rest) for f in forces_a] + [r.subs(at_rest) for r in residuals_a] + \
                 [r.subs(at_rest) for r in rates_a]
     to_eq = dict(zip(mad, eq_syms))
 
     conditions = []
-    for cond in list(mech.validity) + list(law.validity):
+    keyed = [(mech_file, f"validity[{i}].condition") for i in range(len(mech.validity))] + \
+            [(law_file, f"validity[{i}].condition") for i in range(len(law.validity))]
+    for cond, cond_where in zip(list(mech.validity) + list(law.validity), keyed):
         ns = dict(ns_mech)
         ns.update(contact)
         ns.update(ns_law)
         ns.update({name: sym for name, sym in zip(law.inputs, inputs)})
         expr = expressions.to_sympy(cond.tree, ns, vel_of)
         expr = expr.subs({sym: contact[name] for name, sym in zip(law.inputs, inputs)})
-        conditions.append((cond.reason, _tidy(expr.subs(at_rest).subs(to_eq))))
+        conditions.append((cond.reason, _finite(_tidy(expr.subs(at_rest).subs(to_eq)), cond_where)))
 
-    solution, chain, notes, extra, polynomial = _solve_equilibrium(equations, list(mad), defaults, conditions, to_eq, spec, coords,
-                                                 _contact_coords(contact, coords, velocities))
+    equation_keys = [where.of(u) for u in mad]
+    solution, chain, notes, extra, polynomial = _solve_equilibrium(
+        equations, list(mad), defaults, conditions, to_eq, spec, coords,
+        _contact_coords(contact, coords, velocities), equation_keys)
     residual = sp.Matrix(equations).subs(to_eq)
     if solution is not None:
         chain = [(to_eq[u], _tidy(value.subs(to_eq))) for u, value in chain]
@@ -242,6 +388,7 @@ def derive(spec: ModelSpec) -> SymbolicModel:
         "df_x_dmu": forces_mu.jacobian([placeholder]).subs(placeholder, coefficient).subs(sub_eq),
     }
     coupling = {key: _tidy(value) for key, value in coupling.items()}
+    _check_at_defaults(where, at_defaults, equilibrium, eq_syms, mad, validity, (M, D, K), A, len(coords))
 
     return SymbolicModel(
         name=spec.name, params=params, coords=coords, velocities=velocities, algebraic=algebraic,
@@ -254,6 +401,65 @@ def derive(spec: ModelSpec) -> SymbolicModel:
         equilibrium_notes=notes, equilibrium_chain=chain, equilibrium_polynomial=polynomial,
         parameter_defaults=defaults,
     )
+
+
+def _check_masses(mech, masses, at_defaults) -> None:
+    """Every mass is positive at the default parameters."""
+    for c, mass in zip(mech.coordinates, masses):
+        value = _number(mass, at_defaults)
+        if value is not None and not value.real > 0:
+            raise _fail((str(mech.path), f"coordinates.{c.name}.mass"),
+                        f"the mass is {value.real:g} at the default parameters; a mass must be positive")
+
+
+def _violated(validity, values) -> list[str]:
+    """Reasons of the validity conditions that evaluate to a finite number <= 0 at ``values``."""
+    out = []
+    for reason, condition in validity:
+        value = _number(condition, values)
+        if value is not None and not _bad(value) and not value.real > 0:
+            out.append(reason)
+    return out
+
+
+def _check_at_defaults(where: _Where, at_defaults: dict, equilibrium, eq_syms, mad, validity, mdk, A, n_coords):
+    """The steady state (closed form) and the matrices at the default parameters are finite and real.
+
+    A failing validity condition at the defaults is allowed (those sets are invalid, with
+    their reason); a complex or infinite value is an error naming the equation's key.
+    """
+    if equilibrium is None:
+        return
+    values = dict(at_defaults)
+    for mad_coord, symbol in zip(mad, eq_syms):
+        value = _number(equilibrium[symbol], at_defaults)
+        problem = _bad(value)
+        if problem:
+            reasons = _violated(validity, at_defaults)
+            why = f" ({reasons[0]})" if reasons else ""
+            raise _fail(where.of(mad_coord), f"the steady state {symbol} is {problem} at the default "
+                                             f"parameters{why}")
+        if value is not None:
+            values[symbol] = sp.Float(value.real)
+    if _violated(validity, values):
+        return  # invalid at the defaults: the evaluators give NaN with the reason there
+    # rows of A: coordinates (dx/dt = v), velocities (the coordinates' forces), law states (their rates)
+    a_rows = list(mad[:n_coords]) * 2 + list(mad[len(mad) - (A.rows - 2 * n_coords):])
+    checks = [(label, matrix, mad, "linearised") for label, matrix in zip("MDK", mdk)] + \
+             [("A", A, a_rows, "first-order")]
+    for label, matrix, rows, system in checks:
+        for (i, j), entry in _entries(matrix):
+            problem = _bad(_number(entry, values))
+            if problem:
+                raise _fail(where.of(rows[i]), f"{label}[{i}, {j}] of the {system} system is {problem} at the "
+                                               "default parameters")
+
+
+def _entries(matrix):
+    for i in range(matrix.rows):
+        for j in range(matrix.cols):
+            if matrix[i, j] != 0:
+                yield (i, j), matrix[i, j]
 
 
 def _contact_coords(contact, coords, velocities) -> set:
@@ -320,7 +526,7 @@ def _mad_matrices(masses, forces, residuals, rates, coords, velocities, algebrai
 # --------------------------------------------------------------------------- equilibrium
 
 
-def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, coords, avoid):
+def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, coords, avoid, keys):
     """Closed-form steady state by eliminating linear unknowns, then one polynomial of degree <= 2.
 
     Returns ``(solution, chain, notes, extra_validity)``: ``solution`` maps every unknown
@@ -331,7 +537,10 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
     order: list[tuple] = []  # (unknown, expression in unknowns still remaining)
     remaining = list(unknowns)
     pending = [sp.numer(sp.together(e)) for e in equations]
+    unknown_keys = dict(zip(unknowns, keys))
+    keys = [key for key, e in zip(keys, pending) if e != 0]
     pending = [e for e in pending if e != 0]
+    _check_determined(pending, keys, remaining, to_eq, unknown_keys)
     while True:
         pick = _linear_pick(pending, remaining, avoid)
         if pick is None:
@@ -340,23 +549,17 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
         order.append((unknown, value))
         remaining.remove(unknown)
         pending = [sp.numer(sp.together(e.subs(unknown, value))) for k, e in enumerate(pending) if k != index]
+        keys = [key for k, key in enumerate(keys) if k != index]
+        keys = [key for key, e in zip(keys, pending) if _tidy(e) != 0]
         pending = [e for e in pending if _tidy(e) != 0]
+        _check_determined(pending, keys, remaining, to_eq, unknown_keys)
     roots: list = [None]
+    owners: list = [None]
     if not remaining and not pending:
         notes.append("every unknown follows by eliminating linear equations: the steady state is unique")
     if remaining or pending:
-        roots = []
-        if len(remaining) == 1 and len(pending) == 1:
-            u = remaining[0]
-            poly = _polynomial(pending[0], u)
-            if poly is not None and poly.degree() >= 1:
-                factors = [f for f, _ in sp.factor_list(poly.as_expr(), u)[1] if f.has(u)]
-                degrees = [sp.Poly(f, u).degree() for f in factors]
-                if factors and max(degrees) <= 2:
-                    roots = [(u, root) for f in factors for root in sp.solve(f, u)]
-                    owners = [f for f in factors for _ in sp.solve(f, u)]
-                    notes.append(f"the steady state reduces to a polynomial of degree {max(degrees)} in "
-                                 f"{to_eq.get(u, u)}; the other unknowns follow from it")
+        roots, owners, note = _low_degree_roots(pending, remaining, to_eq)
+        notes += [note] if note else []
     if not roots:
         notes.append("no closed form: the steady state is found by Newton iteration on the residual")
         return None, None, notes, [], None
@@ -379,6 +582,44 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
         u = roots[index][0]
         polynomial = (to_eq[u], [_tidy(c.subs(to_eq)) for c in sp.Poly(owners[index], u).all_coeffs()])
     return chosen, chains[index], notes, extra, polynomial
+
+
+def _low_degree_roots(pending, remaining, to_eq):
+    """Roots of the one remaining polynomial equation when its factors have degree <= 2.
+
+    Returns ``(roots, owners, note)``: ``roots`` as (unknown, root) pairs and the factor
+    each comes from; empty lists when there is no such closed form (sympy failing to
+    factor counts as none: Newton iteration takes over).
+    """
+    if len(remaining) != 1 or len(pending) != 1:
+        return [], [], ""
+    u = remaining[0]
+    poly = _polynomial(pending[0], u)
+    if poly is None or poly.degree() < 1:
+        return [], [], ""
+    try:
+        factors = [f for f, _ in sp.factor_list(poly.as_expr(), u)[1] if f.has(u)]
+        degrees = [sp.Poly(f, u).degree() for f in factors]
+        if not factors or max(degrees) > 2:
+            return [], [], ""
+        pairs = [(f, root) for f in factors for root in sp.solve(f, u)]
+    except (TypeError, ValueError, NotImplementedError, sp.PolynomialError):
+        return [], [], ""
+    note = (f"the steady state reduces to a polynomial of degree {max(degrees)} in {to_eq.get(u, u)}; the other "
+            "unknowns follow from it")
+    return [(u, root) for _, root in pairs], [f for f, _ in pairs], note
+
+
+def _check_determined(pending, keys, remaining, to_eq, unknown_keys) -> None:
+    """Every remaining equation still contains an unknown, and every unknown is in one of them."""
+    for equation, key in zip(pending, keys):
+        if (not remaining or not equation.has(*remaining)) and sp.simplify(equation) != 0:
+            raise _fail(key, f"at rest this equation reduces to {_short(equation.subs(to_eq))} = 0, a condition on "
+                             "the parameters alone: the model has no steady state")
+    for unknown in remaining:
+        if not any(equation.has(unknown) for equation in pending):
+            raise _fail(unknown_keys[unknown], f"no equation fixes the steady-state value "
+                                               f"{to_eq.get(unknown, unknown)}: the steady state is not determined")
 
 
 def _linear_pick(pending, remaining, avoid):
@@ -409,6 +650,8 @@ def _linear_pick(pending, remaining, avoid):
 
 
 def _polynomial(expr, unknown):
+    if expansion_terms(expr) > MAX_EXPANSION:
+        return None
     try:
         poly = sp.Poly(sp.expand(expr), unknown)
     except sp.PolynomialError:
@@ -441,7 +684,10 @@ def _choose_branch(solutions, defaults, conditions, to_eq, equations, spec, coor
         values = {}
         ok = True
         for unknown, expr in solution.items():
-            value = complex(sp.N(expr.subs(defaults)))
+            try:
+                value = complex(sp.N(expr.subs(defaults)))
+            except (TypeError, ValueError, ZeroDivisionError):
+                value = complex(float("nan"))
             if not (math.isfinite(value.real) and abs(value.imag) <= 1e-12 * max(1.0, abs(value.real))):
                 ok = False
             values[unknown] = value.real
@@ -477,5 +723,5 @@ def _linear_guess(residual: sp.Matrix, unknowns) -> dict:
         if any(s.has(sp.nan, sp.zoo, sp.oo) for s in step):
             raise ValueError
         return {u: _tidy(s) for u, s in zip(unknowns, step)}
-    except (ValueError, ZeroDivisionError, sp.NonInvertibleMatrixError):
+    except (ValueError, ZeroDivisionError):  # sympy's NonInvertibleMatrixError is a ValueError
         return zero

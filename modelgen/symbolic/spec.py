@@ -15,6 +15,14 @@ Three kinds of file (see ``docs/model-files.md``):
 Every expression is parsed by :mod:`modelgen.symbolic.expressions` (never evaluated); every
 mistake is a one-line :class:`ModelFileError` naming the file and the key. No sympy is
 imported here, so loading a model is fast.
+
+Names are compared after the NFKC normalisation Python's parser applies to identifiers
+(``ｍ`` is ``m``): every table key and every name given as a value is normalised, and two
+spellings of one name in a table are an error, never a silent merge. Names are at most
+:data:`MAX_NAME` characters; model, mechanics and law names (they become file names and
+C symbols) are ASCII. Names the derivation creates (:func:`reserved_names`: the velocity
+``<coordinate>_dot`` and the steady-state value ``<coordinate>_0`` of every MAD
+coordinate) may not be declared. A model file is at most :data:`MAX_FILE_BYTES` bytes.
 """
 
 from __future__ import annotations
@@ -22,7 +30,9 @@ from __future__ import annotations
 import hashlib
 import keyword
 import math
+import re
 import tomllib
+import unicodedata
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,6 +40,13 @@ from . import expressions
 from ..errors import ModelFileError
 
 _IDENT_HINT = "letters, digits and '_', not starting with a digit or '_', not a Python keyword"
+#: longest name (parameter, coordinate, state, ..., model) in characters
+MAX_NAME = 64
+#: largest model-definition file read
+MAX_FILE_BYTES = 1_000_000
+_ASCII_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
+#: model names whose generated files would shadow the eigen kernel's (csrc/mg_eig.h)
+RESERVED_MODEL_NAMES = frozenset({"mg_eig"})
 
 
 @dataclass(frozen=True)
@@ -152,16 +169,60 @@ class ModelSpec:
 
 def read_toml(path: Path) -> dict:
     """Parse a TOML file; a syntax error or unreadable file is one :class:`ModelFileError`."""
+    path = Path(path)
     try:
+        if not path.is_file():
+            raise ModelFileError("not a regular file", source=str(path))
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ModelFileError(f"model file larger than {MAX_FILE_BYTES} bytes ({size})", source=str(path))
         data = path.read_bytes()
     except OSError as exc:
         raise ModelFileError(f"cannot read model file: {exc.strerror}", source=str(path)) from None
     try:
-        return tomllib.loads(data.decode("utf-8"))
+        document = tomllib.loads(data.decode("utf-8"))
     except UnicodeDecodeError:
         raise ModelFileError("model file is not UTF-8 text", source=str(path)) from None
     except tomllib.TOMLDecodeError as exc:
         raise ModelFileError(f"malformed TOML: {exc}", source=str(path)) from None
+    except RecursionError:
+        raise ModelFileError("malformed TOML: nested too deeply", source=str(path)) from None
+    return _normalised_keys(document, str(path))
+
+
+def normalise(name: str) -> str:
+    """A name as Python's parser reads it (NFKC)."""
+    return unicodedata.normalize("NFKC", name)
+
+
+def _normalised_keys(document: dict, source: str) -> dict:
+    """Copy of a TOML document with every table key NFKC-normalised (iterative walk).
+
+    Two keys of one table that normalise to the same name are an error naming both.
+    """
+    root: dict = {}
+    stack = [(document, root, "")]
+    while stack:
+        old, new, where = stack.pop()
+        items = old.items() if isinstance(old, dict) else enumerate(old)
+        for key, value in items:
+            label = key
+            if isinstance(old, dict):
+                label = normalise(key)
+                if label in new:
+                    first = next(k for k in old if normalise(k) == label)
+                    raise ModelFileError(f"key {where + label!r}: {key!r} and {first!r} are the same name "
+                                         "after Unicode normalisation (NFKC), as Python reads it", source=source)
+            if isinstance(value, (dict, list)):
+                child = {} if isinstance(value, dict) else [None] * len(value)
+                stack.append((value, child, f"{where}{label}." if isinstance(old, dict) else
+                              f"{where.rstrip('.')}[{label}]."))
+                value = child
+            if isinstance(old, dict):
+                new[label] = value
+            else:
+                new[key] = value
+    return root
 
 
 class _File:
@@ -197,11 +258,21 @@ class _File:
             raise self.fail(f"{where}.{key}", f"expected a string, got {type(value).__name__}")
         return value
 
-    def ident(self, name: str, where: str) -> str:
-        if (not name.isidentifier() or name.startswith("_") or keyword.iskeyword(name)
-                or name in expressions.FUNCTIONS or name == "dot"):
-            raise self.fail(where, f"{name!r} is not a usable name ({_IDENT_HINT}, not a function name)")
-        return name
+    def ident(self, name: str, where: str, ascii_only: bool = False) -> str:
+        """The name as Python reads it (NFKC), checked; ``ascii_only`` for names that become file names."""
+        if not isinstance(name, str):
+            raise self.fail(where, f"expected a name string, got {type(name).__name__}")
+        shown = name if len(name) <= 40 else name[:39] + "…"
+        if len(name) > MAX_NAME:
+            raise self.fail(where, f"{shown!r} is longer than {MAX_NAME} characters ({len(name)})")
+        canonical = normalise(name)
+        if (not canonical.isidentifier() or canonical.startswith("_") or keyword.iskeyword(canonical)
+                or canonical in expressions.FUNCTIONS or canonical == "dot"):
+            raise self.fail(where, f"{shown!r} is not a usable name ({_IDENT_HINT}, not a function name)")
+        if ascii_only and not _ASCII_NAME.match(canonical):
+            raise self.fail(where, f"{shown!r} is not a usable name here (ASCII letters, digits and '_', "
+                                   "starting with a letter: it becomes file names and C symbols)")
+        return canonical
 
     def unknown_keys(self, table: dict, allowed: set[str], where: str) -> None:
         extra = sorted(set(table) - allowed)
@@ -275,12 +346,16 @@ class _File:
         return tuple(out)
 
 
-def _declare(file: _File, names: set[str], new: list[str] | dict, where: str) -> None:
+def _declare(file: _File, names: set[str], new: list[str] | dict, where: str) -> list[str]:
+    """Check and add names (normalised); returns them in order."""
+    out = []
     for name in new:
-        file.ident(name, f"{where}.{name}")
+        name = file.ident(name, f"{where}.{name}")
         if name in names:
             raise file.fail(f"{where}.{name}", f"{name!r} is already declared")
         names.add(name)
+        out.append(name)
+    return out
 
 
 # --------------------------------------------------------------------------- mechanics
@@ -293,7 +368,7 @@ def read_mechanics(path: Path) -> MechanicsSpec:
                                  "algebraic", "validity"}, "")
     head = file.table("mechanics", required=True)
     file.unknown_keys(head, {"name", "title", "description", "reference"}, "mechanics")
-    name = file.ident(file.text(head, "name", "mechanics"), "mechanics.name")
+    name = file.ident(file.text(head, "name", "mechanics"), "mechanics.name", ascii_only=True)
     parameters = file.parameters()
     names = set(parameters)
 
@@ -362,13 +437,13 @@ def read_law(path: Path) -> LawSpec:
     file.unknown_keys(file.doc, {"law", "parameters", "definitions", "states", "measured", "validity"}, "")
     head = file.table("law", required=True)
     file.unknown_keys(head, {"name", "title", "description", "reference", "inputs", "coefficient"}, "law")
-    name = file.ident(file.text(head, "name", "law"), "law.name")
+    name = file.ident(file.text(head, "name", "law"), "law.name", ascii_only=True)
     parameters = file.parameters()
     names = set(parameters)
     inputs = head.get("inputs", [])
     if not isinstance(inputs, list) or not all(isinstance(item, str) for item in inputs):
         raise file.fail("law.inputs", "expected an array of contact-quantity names, e.g. [\"F_n\", \"v_r\"]")
-    _declare(file, names, inputs, "law.inputs")
+    inputs = _declare(file, names, inputs, "law.inputs")
     state_table = file.table("states")
     _declare(file, names, state_table, "states")
     definitions = file.definitions("definitions", names, set())
@@ -411,7 +486,9 @@ def read_model(path: Path) -> ModelSpec:
     file.unknown_keys(file.doc, {"model", "defaults"}, "")
     head = file.table("model", required=True)
     file.unknown_keys(head, {"name", "title", "description", "mechanics", "friction"}, "model")
-    name = file.ident(file.text(head, "name", "model"), "model.name")
+    name = file.ident(file.text(head, "name", "model"), "model.name", ascii_only=True)
+    if name in RESERVED_MODEL_NAMES:
+        raise file.fail("model.name", f"{name!r} is reserved (the eigen kernel's file name); choose another name")
     mech_path = _beside(file, head, "mechanics")
     law_path = _beside(file, head, "friction")
     mechanics = read_mechanics(mech_path)
@@ -460,6 +537,48 @@ def _check_composition(file: _File, mechanics: MechanicsSpec, law: LawSpec) -> N
             if name in mech_names or (name in mechanics.contact):
                 raise law_file.fail(f"{kind}s.{name}" if kind != "definition" else f"definitions.{name}",
                                     f"{kind} {name!r} clashes with a name of mechanics {mechanics.name!r}")
+    reserved = reserved_names(mechanics, law)
+    mech_file = _File(mechanics.path, mechanics.document)
+    for owner, key, name in _declared(mechanics, law):
+        if name in reserved:
+            where = mech_file if owner == "mechanics" else law_file
+            raise where.fail(key, f"{name!r} is reserved: it is the name of {reserved[name]} in the derivation; "
+                                  "choose another name")
+
+
+def reserved_names(mechanics: MechanicsSpec, law: LawSpec) -> dict[str, str]:
+    """Names the derivation creates for this pair of files -> what they stand for.
+
+    ``<coordinate>_dot`` (velocity) for every coordinate and ``<name>_0`` (steady-state
+    value) for every MAD coordinate (coordinates, algebraic coordinates, law states).
+    """
+    out = {f"{c.name}_dot": f"the velocity of coordinate {c.name!r}" for c in mechanics.coordinates}
+    for name in [c.name for c in mechanics.coordinates] + [a.name for a in mechanics.algebraic] + \
+            [st.name for st in law.states]:
+        out[f"{name}_0"] = f"the steady-state value of {name!r}"
+    return out
+
+
+def _declared(mechanics: MechanicsSpec, law: LawSpec):
+    """(file kind, key, name) of every name the two files declare."""
+    for name in mechanics.parameters:
+        yield "mechanics", f"parameters.{name}", name
+    for name in mechanics.definitions:
+        yield "mechanics", f"definitions.{name}", name
+    for c in mechanics.coordinates:
+        yield "mechanics", f"coordinates.{c.name}", c.name
+    for name in mechanics.contact:
+        yield "mechanics", f"contact.{name}", name
+    for a in mechanics.algebraic:
+        yield "mechanics", f"algebraic.{a.name}", a.name
+    if mechanics.coefficient:
+        yield "mechanics", "friction.coefficient", mechanics.coefficient
+    for name in law.parameters:
+        yield "law", f"parameters.{name}", name
+    for name in law.definitions:
+        yield "law", f"definitions.{name}", name
+    for st in law.states:
+        yield "law", f"states.{st.name}", st.name
 
 
 def spec_hash(files) -> str:

@@ -30,3 +30,7 @@ class CPrinter(C99CodePrinter):
     def _print_sign(self, expr):
         arg = self._print(expr.args[0])
         return f"((double)(({arg}) > 0) - (double)(({arg}) < 0))"
+
+    def _print_DiracDelta(self, expr):
+        # the derivative of sign() or abs(): zero wherever it is defined
+        return "0.0"
