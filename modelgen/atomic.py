@@ -1,6 +1,9 @@
-"""Atomic output files: write to a temporary file beside the target, then ``os.replace``.
+"""Atomic output files and folders.
 
-An interrupted run leaves either the previous file or the complete new one, never half.
+Files: write to a temporary file beside the target, then ``os.replace``. An interrupted
+run leaves either the previous file or the complete new one, never half. Folders
+(:class:`StagedFolder`): write every file into a staging folder beside the target and
+swap it into place at the end, so a folder of outputs is either as it was or complete.
 This is the one place that knows how; every writer of the project (outputs, caches,
 generated code, docs pages, plots, measurement files) goes through it.
 """
@@ -8,10 +11,21 @@ generated code, docs pages, plots, measurement files) goes through it.
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import errno
+import glob
 import os
+import re
+import shutil
+import socket
+import stat
+import sys
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
+
+from .errors import UserError
 
 
 def _umask() -> int:
@@ -43,6 +57,7 @@ def atomic_path(path: str | os.PathLike, *, fsync: bool = True) -> Iterator[Path
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+    clean_stale_temporaries(path)
 
 
 def write_bytes(path: str | os.PathLike, data: bytes, *, fsync: bool = True) -> Path:
@@ -55,3 +70,189 @@ def write_bytes(path: str | os.PathLike, data: bytes, *, fsync: bool = True) -> 
 def write_text(path: str | os.PathLike, text: str, *, fsync: bool = True) -> Path:
     """UTF-8 text version of :func:`write_bytes`."""
     return write_bytes(path, text.encode("utf-8"), fsync=fsync)
+
+
+# --------------------------------------------------------------------------- stale temporary files
+
+#: temporary files of this module older than this (seconds) belong to dead writers
+STALE_AFTER = 3600.0
+
+
+def clean_stale_temporaries(path: str | os.PathLike, older_than: float = STALE_AFTER) -> int:
+    """Remove ``.<name>.*.tmp`` files left beside ``path`` by killed writers; returns how many.
+
+    Only files older than ``older_than`` seconds go: a live writer's file is younger.
+    """
+    path = Path(path)
+    now = time.time()
+    removed = 0
+    try:
+        candidates = list(path.parent.glob(f".{glob.escape(path.name)}.*.tmp"))
+    except OSError:
+        return 0
+    for candidate in candidates:
+        with contextlib.suppress(OSError):
+            if now - candidate.lstat().st_mtime > older_than:
+                candidate.unlink()
+                removed += 1
+    return removed
+
+
+# --------------------------------------------------------------------------- output folders
+
+
+class StagedFolder:
+    """An output folder written as a whole: files go into a staging folder beside it, which
+    replaces the folder in one step at the end (:meth:`commit`).
+
+    An interrupted run leaves the folder either as it was or complete. Everything that
+    could stop the replacement is checked when the object is made, before any work: the
+    target is not ``/``, is a folder if it exists, holds only files ``replaceable``
+    accepts, and its parent takes a new folder (the staging folder is created there).
+    Staging folders of runs that died (same host, process gone) are removed first; if a
+    dead run had already moved the old folder aside, that folder is put back.
+
+    Use as a context manager: the staging folder is committed when the block succeeds and
+    removed when it raises (a ``SIGKILL`` leaves it for the next run to clean).
+    """
+
+    def __init__(self, target: str | os.PathLike, replaceable=None, option: str = "--out"):
+        self.option = option
+        text = os.fspath(target)
+        if not text.strip():
+            raise UserError(f"{option}: empty folder name")
+        self.target = Path(text).expanduser().resolve()
+        if self.target.parent == self.target:
+            raise UserError(f"{option}: {text!r} cannot be an output folder (it is the file system root)")
+        self.parent = self.target.parent
+        self._check_parent(text)
+        recover_stale(self.target)
+        self._check_target(text, replaceable)
+        tag = f".{self.target.name}.staging-{_host()}-{os.getpid()}-"
+        try:
+            self.path = Path(tempfile.mkdtemp(prefix=tag, dir=self.parent))
+        except OSError as exc:
+            raise UserError(f"{option}: cannot write beside {text!r} ({exc.strerror}); the output folder's "
+                            "parent must be writable") from None
+
+    def _check_parent(self, text: str) -> None:
+        try:
+            self.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"{self.option}: cannot create the folder holding {text!r} ({exc.strerror})") from None
+        if not self.parent.is_dir():
+            raise UserError(f"{self.option}: {str(self.parent)!r} is not a folder")
+
+    def _check_target(self, text: str, replaceable) -> None:
+        target = self.target
+        if not target.exists() and not target.is_symlink():
+            return
+        if not target.is_dir():
+            raise UserError(f"{self.option}: {text!r} exists and is not a folder")
+        try:
+            entries = sorted(target.iterdir())
+        except OSError as exc:
+            raise UserError(f"{self.option}: cannot read the existing folder {text!r} ({exc.strerror})") from None
+        foreign = [entry.name for entry in entries if replaceable is not None and not replaceable(entry)]
+        if foreign:
+            raise UserError(f"{self.option}: {text!r} holds {foreign[0]!r}, which modelgen did not write; the folder "
+                            "is replaced as a whole, so give a new or empty folder, or one of an earlier run")
+        if not os.access(target, os.W_OK | os.X_OK):
+            raise UserError(f"{self.option}: the files of {text!r} cannot be replaced (permission denied)")
+        if self.parent.stat().st_mode & stat.S_ISVTX and os.geteuid() not in (0, target.stat().st_uid,
+                                                                               self.parent.stat().st_uid):
+            raise UserError(f"{self.option}: {text!r} belongs to another user in a sticky folder and cannot be "
+                            "replaced")
+
+    def commit(self) -> Path:
+        """Put the staged folder in place of the target (one rename or an atomic exchange)."""
+        _replace_folder(self.path, self.target)
+        return self.target
+
+    def discard(self) -> None:
+        shutil.rmtree(self.path, ignore_errors=True)
+
+    def __enter__(self) -> StagedFolder:
+        return self
+
+    def __exit__(self, kind, value, tb) -> None:
+        if kind is None:
+            self.commit()
+        else:
+            self.discard()
+
+
+def _host() -> str:
+    return re.sub(r"[^A-Za-z0-9]", "_", socket.gethostname())[:40] or "host"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    except OSError:
+        return True
+    return True
+
+
+_STAGE = re.compile(r"\.(?P<name>.+)\.(?P<kind>staging|old)-(?P<host>[A-Za-z0-9_]+)-(?P<pid>\d+)-")
+
+
+def recover_stale(target: str | os.PathLike) -> list[Path]:
+    """Remove staging folders of dead runs beside ``target``; restore a folder a dead run moved aside.
+
+    Only entries of this host whose process is gone are touched. Returns what was removed.
+    """
+    target = Path(target)
+    removed = []
+    try:
+        entries = list(target.parent.glob(f".{glob.escape(target.name)}.*-*-*-*"))
+    except OSError:
+        return removed
+    for entry in sorted(entries):
+        match = _STAGE.match(entry.name)
+        if not match or match["name"] != target.name or match["host"] != _host() or _alive(int(match["pid"])):
+            continue
+        if match["kind"] == "old" and not target.exists():
+            with contextlib.suppress(OSError):
+                os.rename(entry, target)  # the dead run had moved the previous folder aside: put it back
+                continue
+        shutil.rmtree(entry, ignore_errors=True)
+        removed.append(entry)
+    return removed
+
+
+def _exchange(first: Path, second: Path) -> bool:
+    """Atomically swap two paths (Linux ``renameat2(RENAME_EXCHANGE)``); False where unsupported."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    at_fdcwd, rename_exchange = -100, 2
+    if renameat2(at_fdcwd, os.fsencode(first), at_fdcwd, os.fsencode(second), rename_exchange) == 0:
+        return True
+    error = ctypes.get_errno()
+    if error in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP, errno.ENOTSUP):
+        return False
+    raise OSError(error, os.strerror(error), str(second))
+
+
+def _replace_folder(staged: Path, target: Path) -> None:
+    if not target.exists() and not target.is_symlink():
+        os.rename(staged, target)
+        return
+    if _exchange(staged, target):
+        shutil.rmtree(staged, ignore_errors=True)  # now holds the previous folder
+        return
+    aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-{_host()}-{os.getpid()}-", dir=target.parent))
+    os.rmdir(aside)
+    os.rename(target, aside)  # a kill from here to the next line is undone by recover_stale
+    os.rename(staged, target)
+    shutil.rmtree(aside, ignore_errors=True)

@@ -1,17 +1,23 @@
 """Command-line entry point: ``modelgen <command>``.
 
 Each command lives in its own module under ``modelgen.commands`` and is registered here.
-A :class:`modelgen.errors.UserError` becomes one line on stderr and exit status 2.
+A :class:`modelgen.errors.UserError` becomes one line on stderr and exit status 2 (an
+:class:`~modelgen.errors.ExecutionError` exit status 1); a failed C build one line and
+status 1. ``SIGTERM`` ends a command like Ctrl-C does, through its clean-up code (a
+staged output folder is removed), with status 143.
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib
+import signal
 import sys
+import threading
 
 import click
 
-from .errors import UserError
+from .errors import BuildError, UserError
 
 # command name -> module in modelgen.commands exposing a click command called ``command``
 _COMMANDS = {
@@ -48,12 +54,40 @@ def cli():
     """
 
 
+class Terminated(BaseException):
+    """Raised in the main thread on SIGTERM, so that ``finally`` and ``with`` blocks run."""
+
+
+@contextlib.contextmanager
+def _sigterm_unwinds():
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise Terminated()
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
-        cli.main(args=argv, prog_name="modelgen", standalone_mode=False)
+        with _sigterm_unwinds():
+            cli.main(args=argv, prog_name="modelgen", standalone_mode=False)
+    except Terminated:
+        click.echo("modelgen: terminated", err=True)
+        return 128 + signal.SIGTERM
     except UserError as exc:
         click.echo(f"modelgen: {exc}", err=True)
         return exc.exit_code
+    except BuildError as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else "C build failed"
+        click.echo(f"modelgen: C backend unavailable: {first} (use --backend numpy or auto)", err=True)
+        return 1
     except click.exceptions.Abort:
         click.echo("modelgen: aborted", err=True)
         return 130

@@ -27,3 +27,12 @@ class DataFileError(UserError):
 
 class BuildError(RuntimeError):
     """Compiling generated C code failed; carries the compiler's message."""
+
+
+class ExecutionError(UserError):
+    """The machinery failed, not the input: a worker process died, a scheduler went away.
+
+    Reported like a :class:`UserError` (one line) but with exit status 1.
+    """
+
+    exit_code = 1

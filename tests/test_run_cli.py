@@ -9,10 +9,10 @@ from modelgen.cli import main
     (["--models", "nope"], "unknown model 'nope'"),
     (["--data", "/nonexistent/procedure.parquet"], "no such file"),
     (["--workers", "2", "--scheduler", "tcp://127.0.0.1:9"], "either --workers or --scheduler"),
-    (["--workers", "0"], "--workers must be at least 1"),
+    (["--workers", "0"], "'--workers': 0 is not in the range"),
     (["--alphas", "0,2"], "--alphas expects"),
     (["--columns", "mu"], "expected NAME=COLUMN"),
-    (["--mc", "-1"], "--mc must be >= 0"),
+    (["--mc", "-1"], "'--mc': -1 is not in the range"),
 ])
 def test_user_mistakes_exit_2(args, message, tmp_path, capsys):
     out = tmp_path / "out"

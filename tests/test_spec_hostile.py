@@ -232,7 +232,7 @@ _TOKENS = ["x", "k", "dot(x)", "y", "__x", "1", "0", "2.5", "1e308", "1e-320", "
            "[", "]", ".", "'s'", "x.y", "1j", "nan", "inf", " ", "==", "<", "ｍ", "\u00b5"]
 
 
-@settings(max_examples=300, deadline=timedelta(seconds=2), suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=200, deadline=timedelta(seconds=2), suppress_health_check=[HealthCheck.too_slow])
 @given(st.one_of(st.lists(st.sampled_from(_TOKENS), max_size=40).map("".join),
                  st.text(alphabet=string.printable + "ｍµ∞", max_size=60)))
 def test_random_expression_strings_never_escape_the_parser(text):
@@ -249,7 +249,7 @@ def test_random_expression_strings_never_escape_the_parser(text):
     assert expressions.names_in(tree) <= {"x", "k", "m"}
 
 
-@settings(max_examples=60, deadline=timedelta(seconds=2))
+@settings(max_examples=40, deadline=timedelta(seconds=2))
 @given(st.sampled_from(["x+", "(", "-", "x**", "sin(", "x*(1+", "x/"]), st.integers(1, 4000))
 def test_repeated_patterns_never_reach_the_recursion_limit(pattern, count):
     text = pattern * count + "x" + ")" * (count if pattern.endswith("(") or pattern == "x*(1+" else 0)

@@ -19,9 +19,12 @@ def command(models, out, check):
     """Render the derived-equations page of MODELS (names or .toml paths; default: all shipped)."""
     from ..model import load_model, shipped_models
     from ..modeldocs import default_out_dir, write_docs
+    from . import options as opt
 
     loaded = [load_model(name) for name in (models or shipped_models())]
     out_dir = Path(out) if out else default_out_dir()
+    if not check:
+        opt.writable_folder(out_dir)  # before any derivation
     paths = write_docs(loaded, out_dir, check=check)
     if check:
         if paths:

@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import click
 
+from . import options as opt
+
+#: TVR weights, s^2 (default 0.003; see modelgen.identify.tvr)
+TVR_WEIGHT = click.FloatRange(1e-12, 1e6)
+
 
 @click.command("fit")
 @click.option("--data", "data", type=click.Path(dir_okay=False), default=None,
@@ -14,11 +19,12 @@ import click
               help="Output directory; parameters.csv is written there.")
 @click.option("--columns", default=None, metavar="NAME=COLUMN,...",
               help="Map documented column names to the file's, e.g. mu=COF,temperature=T_disc.")
-@click.option("--jobs", type=int, default=1, show_default=True,
-              help="Worker processes (1: in this process; 0: one per CPU).")
+@click.option("--jobs", type=opt.workers_type(0), default=1, show_default=True,
+              help=f"Worker processes (1: in this process; 0: one per usable CPU; at most {opt.max_workers()}).")
 @click.option("--refine", is_flag=True, help="Refine each fit by output error (simulate and match).")
-@click.option("--alpha-mu", type=float, default=None, help="TVR weight for the COF, s^2.")
-@click.option("--alpha-T", "alpha_T", type=float, default=None, help="TVR weight for the temperature, s^2.")
+@click.option("--alpha-mu", type=TVR_WEIGHT, default=None, help="TVR weight for the COF, s^2 (1e-12..1e6).")
+@click.option("--alpha-T", "alpha_T", type=TVR_WEIGHT, default=None,
+              help="TVR weight for the temperature, s^2 (1e-12..1e6).")
 def command(data, model, out, columns, jobs, refine, alpha_mu, alpha_T):
     """Fit the friction law of MODEL to each application; write OUT/parameters.csv.
 
@@ -27,8 +33,7 @@ def command(data, model, out, columns, jobs, refine, alpha_mu, alpha_T):
     and the reason. Applications the reader rejected are kept with their reason.
     """
     import csv
-    import os
-    from pathlib import Path
+    import math
 
     from ..atomic import atomic_path
     from ..data import default_procedure, open_procedure, parse_column_mapping
@@ -36,20 +41,18 @@ def command(data, model, out, columns, jobs, refine, alpha_mu, alpha_T):
     from ..identify.fit import FitOptions, fit_procedure, parameter_rows, prepare
     from ..model import load_model
 
-    law = load_model(model).symbolic.friction_law
     options = {"refine": refine}
-    if alpha_mu is not None:
-        options["alpha_mu"] = alpha_mu
-    if alpha_T is not None:
-        options["alpha_T"] = alpha_T
-    for name in ("alpha_mu", "alpha_T"):
-        if name in options and not options[name] > 0:
-            raise UserError(f"--{name.replace('_', '-')} must be positive, got {options[name]}")
-    procedure = open_procedure(data if data else default_procedure(), columns=parse_column_mapping(columns))
+    for name, value in (("alpha_mu", alpha_mu), ("alpha_T", alpha_T)):
+        if value is not None:
+            if not math.isfinite(value):
+                raise UserError(f"--{name.replace('_', '-')} must be a finite number, got {value}")
+            options[name] = value
+    column_map = parse_column_mapping(columns)
+    out_dir = opt.writable_folder(out)  # before any work
+    law = load_model(model).symbolic.friction_law
+    procedure = open_procedure(data if data else default_procedure(), columns=column_map)
     prepared = prepare(law)
-    workers = (os.cpu_count() or 1) if jobs == 0 else jobs
-    if workers < 1:
-        raise UserError(f"--jobs must be >= 0, got {jobs}")
+    workers = opt.usable_cpus() if jobs == 0 else jobs
     if workers == 1:
         fits = fit_procedure(procedure, prepared, options=FitOptions(**options))
     else:
@@ -58,11 +61,6 @@ def command(data, model, out, columns, jobs, refine, alpha_mu, alpha_T):
         with ProcessExecutor(workers) as executor:
             fits = fit_procedure(procedure, prepared, executor=executor, options=FitOptions(**options))
     rows = parameter_rows(fits)
-    out_dir = Path(out)
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"cannot create output directory: {exc.strerror}", source=str(out_dir)) from None
     target = out_dir / "parameters.csv"
     fields = list(rows[0]) if rows else ["application", "law", "status", "reason"]
     with atomic_path(target) as tmp, open(tmp, "w", newline="") as fh:

@@ -29,8 +29,14 @@ def command(models, check, out, docs_out):
     from ..codegen.evaluators import cache_folder, is_shipped
     from ..model import load_model, shipped_models
 
+    from . import options as opt
+
     names = list(models) or shipped_models()
     loaded = [load_model(name) for name in names]
+    if not check:  # before any derivation
+        for folder_option, value in (("--out", out), ("--docs-out", docs_out)):
+            if value:
+                opt.writable_folder(value, folder_option)
 
     def folder(model) -> Path:
         # only a checkout's generated/ is written; model files and installed copies use the cache.

@@ -4,17 +4,7 @@ from __future__ import annotations
 
 import click
 
-from ..errors import UserError
-
-
-def parse_alphas(text: str) -> tuple[float, ...]:
-    try:
-        values = tuple(float(x) for x in text.split(",") if x.strip())
-    except ValueError:
-        raise UserError(f"--alphas expects comma-separated numbers in [0, 1], got {text!r}") from None
-    if not values or any(not 0.0 <= a <= 1.0 for a in values):
-        raise UserError(f"--alphas expects comma-separated numbers in [0, 1], got {text!r}")
-    return values
+from . import options as opt
 
 
 @click.command("run")
@@ -26,55 +16,59 @@ def parse_alphas(text: str) -> tuple[float, ...]:
 @click.option("--models", default="hoffmann_coulomb,hoffmann_ostermeyer", show_default=True,
               help="Comma-separated shipped model names or .toml paths.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="modelgen-study", show_default=True,
-              help="Output folder (summary.json, applications.csv, figures, report.html).")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of bootstrap and Monte Carlo.")
-@click.option("--workers", type=int, default=None, help="Run per-application work in N local processes.")
+              help="Output folder (summary.json, applications.csv, figures, report.html), replaced as a whole "
+                   "at the end; it must be new, empty or the output of an earlier run.")
+@click.option("--seed", type=opt.SEED, default=0, show_default=True, help="Seed of bootstrap and Monte Carlo.")
+@click.option("--workers", type=opt.workers_type(), default=None,
+              help=f"Run per-application work in N local processes (1..{opt.max_workers()}: the usable CPUs).")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Run per-application work on a dask.distributed scheduler, e.g. tcp://host:8786.")
-@click.option("--mc", type=int, default=0, show_default=True,
+@click.option("--scheduler-timeout", type=opt.SCHEDULER_TIMEOUT, default=10.0, show_default=True,
+              help="Seconds to wait for the Dask scheduler to answer.")
+@click.option("--mc", type=opt.MONTE_CARLO, default=0, show_default=True,
               help="Monte Carlo samples per model from the fitted joint parameter distribution (0 = off).")
-@click.option("--alphas", default="0,0.25,0.5,0.75,1", show_default=True, help="Fuzzy alpha-levels.")
-@click.option("--bootstrap", "n_boot", type=int, default=2000, show_default=True, help="Bootstrap resamples.")
+@click.option("--alphas", default="0,0.25,0.5,0.75,1", show_default=True,
+              help=f"Fuzzy alpha-levels in [0, 1] (at most {opt.MAX_ALPHAS} distinct).")
+@click.option("--bootstrap", "n_boot", type=opt.BOOTSTRAP, default=2000, show_default=True,
+              help="Bootstrap resamples.")
 @click.option("--backend", type=click.Choice(["auto", "c", "numpy", "reference"]), default="auto",
               show_default=True, help="Evaluator of the eigenvalues.")
 @click.option("--quiet", is_flag=True, help="No progress output.")
-def command(data, columns, models, out_dir, seed, workers, scheduler, mc, alphas, n_boot, backend, quiet):
+def command(data, columns, models, out_dir, seed, workers, scheduler, scheduler_timeout, mc, alphas, n_boot,
+            backend, quiet):
     """Probability of stability of the brake model per friction model, as a fuzzy number.
 
     Identifies each friction law per application, propagates the aleatory spread (empirical
     CDFs, bootstrap) and the model-error band (fuzzy alpha-cuts), and writes the results
     and a self-contained report.html into OUT.
     """
+    from ..atomic import StagedFolder, write_text
     from ..data import parse_column_mapping
     from ..report.equations import model_equations
-    from ..report.write import write_outputs
+    from ..report.write import is_output_file, summary_json, write_outputs
     from ..uq.executor import make_executor
     from ..uq.progress import Stages
     from ..uq.study import StudyOptions, run_study
 
-    names = tuple(m.strip() for m in models.split(",") if m.strip())
-    if not names:
-        raise UserError("--models needs at least one model name")
-    if mc < 0:
-        raise UserError(f"--mc must be >= 0, got {mc}")
-    if n_boot < 1:
-        raise UserError(f"--bootstrap must be >= 1, got {n_boot}")
-    options = StudyOptions(models=names, alphas=parse_alphas(alphas), seed=seed, n_boot=n_boot,
-                           mc=mc, backend=backend)
+    # every argument is checked before any work: options, models, columns, output folder, scheduler
+    names = opt.parse_models(models)
+    alpha_levels = opt.parse_alphas(alphas)
+    address = opt.scheduler_address(scheduler)
+    column_map = parse_column_mapping(columns) or None
+    opt.load_models(names)
+    options = StudyOptions(models=names, alphas=alpha_levels, seed=seed, n_boot=n_boot, mc=mc, backend=backend)
     stages = Stages(quiet=quiet)
-    with make_executor(workers=workers, scheduler=scheduler) as executor:
-        result = run_study(data, parse_column_mapping(columns) or None, options, executor, stages)
-    with stages.stage("report"):
-        from .. import registry
+    with StagedFolder(out_dir, replaceable=is_output_file) as staging:
+        with make_executor(workers=workers, scheduler=address, timeout=scheduler_timeout) as executor:
+            result = run_study(data, column_map, options, executor, stages)
+        with stages.stage("report"):
+            from .. import registry
 
-        equations = {n: model_equations(registry.model(n)) for n in result.models}
-        result.summary["provenance"]["timings"] = stages.timings
-        write_outputs(result, out_dir, equations)
-    stages.timings["total"] = stages.total()
-    from ..atomic import write_text
-    from ..report.write import summary_json
-
-    write_text(f"{out_dir}/summary.json", summary_json(result.summary))
+            equations = {n: model_equations(registry.model(n)) for n in result.models}
+            result.summary["provenance"]["timings"] = stages.timings
+            write_outputs(result, staging.path, equations)
+        stages.timings["total"] = stages.total()
+        write_text(staging.path / "summary.json", summary_json(result.summary))
     if not quiet:
         for name, r in result.summary["results"].items():
             p = r["p_stable"]

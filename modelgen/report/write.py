@@ -1,9 +1,13 @@
 """Write a study's outputs into a folder: summary.json, applications.csv, PNG figures,
-report.html. Every file is written atomically (temporary file + ``os.replace``)."""
+report.html. Every file is written atomically (temporary file + ``os.replace``); the
+``run`` command writes them into a staging folder that replaces the output folder as a
+whole (:class:`modelgen.atomic.StagedFolder`), and :func:`is_output_file` says which
+files of an existing folder that replacement may discard."""
 
 from __future__ import annotations
 
 import csv
+import fnmatch
 import io
 import json
 import math
@@ -18,6 +22,16 @@ from .html import FigureItem, render
 _BASE_COLUMNS = ["model", "application", "status", "reason", "mu_mean", "mu_min", "mu_max",
                  "band_mu_lo", "band_mu_hi", "band_T_lo", "band_T_hi"]
 _TAIL_COLUMNS = ["max_re_nominal", "max_re_min", "max_re_max", "stable_nominal"]
+#: names of the files a study writes (figures per model carry the model name)
+OUTPUT_PATTERNS = ("summary.json", "applications.csv", "report.html", "mean_cof_histogram.png", "cdf_*.png",
+                   "parameters_*.png", "bias_*.png", "comparison_*.png", "fuzzy_p_stable.png", ".*.tmp")
+
+
+def is_output_file(path: Path) -> bool:
+    """True for a file of an earlier study's output folder (see :data:`OUTPUT_PATTERNS`)."""
+    path = Path(path)
+    return path.is_file() and not path.is_symlink() and any(fnmatch.fnmatchcase(path.name, pattern)
+                                                             for pattern in OUTPUT_PATTERNS)
 
 
 def _clean(obj):

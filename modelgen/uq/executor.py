@@ -3,16 +3,34 @@
 Work is cut into chunks by :func:`chunks` (fixed size, independent of the executor), each
 task sees only its own inputs (seeds travel with the task), and :meth:`Executor.map`
 returns results in input order, so numbers are identical whichever executor runs them.
+
+Failures: a task that raises, a worker process that dies and a Dask worker or
+scheduler that is lost are passed to ``on_error(item, exception)`` when the caller gives
+one (its return value stands in for the result: the study records the reason for the
+applications of that chunk); without it, they end the map with one
+:class:`~modelgen.errors.ExecutionError` line. A scheduler that cannot be reached is one
+:class:`~modelgen.errors.UserError` line naming the address.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
+import concurrent.futures.process
 import multiprocessing
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
-from ..errors import UserError
+from ..errors import ExecutionError, UserError
+
+
+def describe_failure(exc: BaseException) -> str:
+    """One line for a failed task: the exception's type and first line."""
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _failed(kind: str, exc: BaseException) -> ExecutionError:
+    return ExecutionError(f"a task failed in the {kind} executor: {describe_failure(exc)}")
 
 
 def chunks(items: Sequence, size: int) -> list[list]:
@@ -28,11 +46,20 @@ class Executor:
     kind = "in-process"
     workers = 1
 
-    def map(self, fn: Callable[[Any], Any], items: Iterable, progress: Callable[[int], None] | None = None) -> list:
-        """``[fn(item) for item in items]`` in input order; ``progress(1)`` after each result."""
+    def map(self, fn: Callable[[Any], Any], items: Iterable, progress: Callable[[int], None] | None = None,
+            on_error: Callable[[Any, BaseException], Any] | None = None) -> list:
+        """``[fn(item) for item in items]`` in input order; ``progress(1)`` after each result.
+
+        In this process an exception propagates as it is unless ``on_error`` is given.
+        """
         out = []
         for item in items:
-            out.append(fn(item))
+            try:
+                out.append(fn(item))
+            except Exception as exc:
+                if on_error is None:
+                    raise
+                out.append(on_error(item, exc))
             if progress:
                 progress(1)
         return out
@@ -61,12 +88,24 @@ class ProcessExecutor(Executor):
         self._pool = concurrent.futures.ProcessPoolExecutor(
             max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"))
 
-    def map(self, fn, items, progress=None):
-        futures = [self._pool.submit(fn, item) for item in items]
+    def map(self, fn, items, progress=None, on_error=None):
+        items = list(items)
+        try:
+            futures = [self._pool.submit(fn, item) for item in items]
+        except concurrent.futures.process.BrokenProcessPool as exc:
+            futures = [_failed_future(exc) for _ in items]
         if progress:
             for _ in concurrent.futures.as_completed(futures):
                 progress(1)
-        return [f.result() for f in futures]
+        out = []
+        for item, future in zip(items, futures):
+            try:
+                out.append(future.result())
+            except Exception as exc:  # the task raised, or its worker process died (BrokenProcessPool)
+                if on_error is None:
+                    raise _failed(self.kind, exc) from None
+                out.append(on_error(item, exc))
+        return out
 
     def close(self):
         self._pool.shutdown(wait=True, cancel_futures=True)
@@ -82,16 +121,26 @@ class DaskExecutor(Executor):
 
         try:
             self._client = Client(address, timeout=timeout, set_as_default=False)
-        except (OSError, TimeoutError) as exc:
-            raise UserError(f"cannot connect to the Dask scheduler: {exc}", source=address) from None
+            self.workers = len(self._client.scheduler_info().get("workers", {}))
+        except Exception as exc:  # OSError, TimeoutError, ValueError (bad address), CommClosedError, ...
+            raise UserError(f"cannot connect to the Dask scheduler within {timeout:g} s: "
+                            f"{describe_failure(exc)}", source=address) from None
         self.address = address
-        self.workers = len(self._client.scheduler_info().get("workers", {}))
 
-    def map(self, fn, items, progress=None):
-        futures = self._client.map(fn, list(items), pure=False)
+    def map(self, fn, items, progress=None, on_error=None):
+        items = list(items)
+        try:
+            futures = self._client.map(fn, items, pure=False)
+        except Exception as exc:
+            raise _failed(self.kind, exc) from None
         out = []
-        for future in futures:  # in input order; later results are computed meanwhile
-            out.append(future.result())
+        for item, future in zip(items, futures):  # in input order; later results are computed meanwhile
+            try:
+                out.append(future.result())
+            except Exception as exc:  # the task raised, or its worker/the scheduler was lost
+                if on_error is None:
+                    raise _failed(self.kind, exc) from None
+                out.append(on_error(item, exc))
             if progress:
                 progress(1)
         return out
@@ -103,12 +152,18 @@ class DaskExecutor(Executor):
         self._client.close()
 
 
-def make_executor(workers: int | None = None, scheduler: str | None = None) -> Executor:
+def _failed_future(exc: BaseException) -> concurrent.futures.Future:
+    future: concurrent.futures.Future = concurrent.futures.Future()
+    future.set_exception(exc)
+    return future
+
+
+def make_executor(workers: int | None = None, scheduler: str | None = None, timeout: float = 10.0) -> Executor:
     """In-process (default), ``workers`` > 1 local processes, or a Dask scheduler address."""
     if workers is not None and scheduler is not None:
         raise UserError("give either --workers or --scheduler, not both")
     if scheduler:
-        return DaskExecutor(scheduler)
+        return DaskExecutor(scheduler, timeout=timeout)
     if workers is not None and int(workers) < 1:
         raise UserError(f"--workers must be at least 1, got {workers}")
     if workers and int(workers) > 1:

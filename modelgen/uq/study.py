@@ -32,7 +32,7 @@ from . import bootstrap, cdf, fuzzy
 from .executor import Executor, chunks
 from .progress import Stages
 from .. import registry
-from .tasks import AppRecord, fit_chunk, law_of, mc_chunk, prepared_law
+from .tasks import AppRecord, failed_chunk, fit_chunk, law_of, mc_chunk, prepared_law
 
 DEFAULT_MODELS = ("hoffmann_coulomb", "hoffmann_ostermeyer")
 MC_CHUNK = 20000
@@ -345,7 +345,7 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
     tasks = [(laws, part, tuple(options.alphas), options.fit_options)
              for part in chunks(apps, options.chunk_size)]
     with stages.stage("identification", total=len(tasks)) as advance:
-        parts = executor.map(fit_chunk, tasks, progress=advance)
+        parts = executor.map(fit_chunk, tasks, progress=advance, on_error=failed_chunk)
     by_model: dict[str, list[AppRecord]] = {n: [] for n in options.models}
     for part in parts:
         for rec in part:

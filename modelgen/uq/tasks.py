@@ -145,6 +145,16 @@ def fit_chunk(task: tuple) -> list[AppRecord]:
     return out
 
 
+def failed_chunk(task: tuple, exc: BaseException) -> list[AppRecord]:
+    """Records for a :func:`fit_chunk` task whose worker failed: every application of the
+    chunk, for every model, with the reason (the executor's ``on_error``)."""
+    from .executor import describe_failure
+
+    laws, apps, _, _ = task
+    reason = f"worker failed: {describe_failure(exc)}"
+    return [AppRecord(name, int(app.id), "failed", reason) for app in apps for name in laws]
+
+
 def mc_chunk(task: tuple) -> np.ndarray:
     """Executor task: max Re (n,) of ``n`` parameter sets drawn from a fitted joint normal.
 

@@ -1,0 +1,131 @@
+"""Shared command-line options: documented ranges, checked before any work starts.
+
+Numeric options are click types with their ranges (a value outside is one line and exit
+status 2 from click itself); list-valued options and addresses are parsed here with a
+one-line :class:`~modelgen.errors.UserError` naming the option. The ranges are listed in
+``docs/study.md`` and ``docs/identification.md``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import tempfile
+from pathlib import Path
+
+import click
+
+from ..errors import UserError
+
+#: seeds are non-negative 63-bit integers (numpy's SeedSequence takes any non-negative integer)
+SEED = click.IntRange(0, 2**63 - 1)
+#: bootstrap resamples
+BOOTSTRAP = click.IntRange(1, 1_000_000)
+#: Monte Carlo parameter sets per model (10^7 take about 15 s per model on one core)
+MONTE_CARLO = click.IntRange(0, 10_000_000)
+#: distinct fuzzy alpha-levels: a 2-D band is searched on (2 L + 1)^2 grid points per application
+MAX_ALPHAS = 11
+#: waiting for a Dask scheduler to answer, s
+SCHEDULER_TIMEOUT = click.FloatRange(0.1, 600.0)
+_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
+_ADDRESS = re.compile(r"(?:(?P<scheme>[a-z]+)://)?(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9._-]+)(?::(?P<port>\d{1,5}))?\Z")
+
+
+def usable_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the platform has one)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def max_workers() -> int:
+    """Upper bound of ``--workers`` / ``--jobs``: the usable CPUs, at least 2.
+
+    The work is CPU-bound, so more processes than CPUs only add memory and start-up time.
+    """
+    return max(2, usable_cpus())
+
+
+def workers_type(minimum: int = 1) -> click.IntRange:
+    return click.IntRange(minimum, max_workers())
+
+
+def parse_alphas(text: str, option: str = "--alphas") -> tuple[float, ...]:
+    """Comma-separated fuzzy alpha-levels in [0, 1], at most :data:`MAX_ALPHAS` distinct ones."""
+    try:
+        values = tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise UserError(f"{option} expects comma-separated numbers in [0, 1], got {text!r}") from None
+    if not values or any(not (math.isfinite(a) and 0.0 <= a <= 1.0) for a in values):
+        raise UserError(f"{option} expects comma-separated numbers in [0, 1], got {text!r}")
+    if len(set(values) | {0.0, 1.0}) > MAX_ALPHAS:
+        raise UserError(f"{option}: at most {MAX_ALPHAS} distinct levels (0 and 1 included), "
+                        f"got {len(set(values) | {0.0, 1.0})}")
+    return values
+
+
+def parse_models(text: str, option: str = "--models") -> tuple[str, ...]:
+    """Comma-separated model names or paths: no empty entry, no entry twice."""
+    entries = [entry.strip() for entry in text.split(",")]
+    if not any(entries):
+        raise UserError(f"{option} needs at least one model name")
+    if any(not entry for entry in entries):
+        raise UserError(f"{option}: empty entry in {text!r}")
+    seen = set()
+    for entry in entries:
+        if entry in seen:
+            raise UserError(f"{option}: {entry!r} is given twice")
+        seen.add(entry)
+    return tuple(entries)
+
+
+def load_models(names, option: str = "--models") -> dict:
+    """Load every model (files read and checked, no derivation yet); model name -> given name.
+
+    An unknown name or a bad file is one line; two entries that are the same model (a name
+    and a path, or two files with one model name) are refused.
+    """
+    from .. import registry
+
+    by_name: dict[str, str] = {}
+    for given in names:
+        name = registry.model(given).name
+        if name in by_name:
+            raise UserError(f"{option}: {given!r} and {by_name[name]!r} are both model {name!r}")
+        by_name[name] = given
+    return by_name
+
+
+def scheduler_address(address: str | None, option: str = "--scheduler") -> str | None:
+    """A Dask scheduler address ``[scheme://]host[:port]`` (schemes tcp, tls, ws, wss, ucx)."""
+    if address is None:
+        return None
+    match = _ADDRESS.match(address.strip())
+    if not match:
+        raise UserError(f"{option}: {address!r} is not a scheduler address (e.g. tcp://host:8786)")
+    scheme, port = match["scheme"] or "tcp", match["port"]
+    if scheme not in _SCHEMES:
+        raise UserError(f"{option}: unknown protocol {scheme!r} in {address!r} (use one of {', '.join(_SCHEMES)})")
+    if port is not None and not 1 <= int(port) <= 65535:
+        raise UserError(f"{option}: port {port} is outside 1..65535 in {address!r}")
+    return f"{scheme}://{match['host']}" + (f":{port}" if port else "")
+
+
+def writable_folder(path: str | os.PathLike, option: str = "--out") -> Path:
+    """Create ``path`` (and parents) and prove a file can be written there, before any work."""
+    text = os.fspath(path)
+    if not text.strip():
+        raise UserError(f"{option}: empty folder name")
+    folder = Path(text).expanduser()
+    if folder.exists() and not folder.is_dir():
+        raise UserError(f"{option}: {text!r} exists and is not a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".modelgen-write-test-", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise UserError(f"{option}: cannot write into {text!r} ({exc.strerror})") from None
+    return folder
