@@ -159,8 +159,9 @@ class StagedFolder:
                             "is replaced as a whole, so give a new or empty folder, or one of an earlier run")
         if not os.access(target, os.W_OK | os.X_OK):
             raise UserError(f"{self.option}: the files of {text!r} cannot be replaced (permission denied)")
-        if self.parent.stat().st_mode & stat.S_ISVTX and os.geteuid() not in (0, target.stat().st_uid,
-                                                                               self.parent.stat().st_uid):
+        owner = os.geteuid() if hasattr(os, "geteuid") else 0
+        if self.parent.stat().st_mode & stat.S_ISVTX and owner not in (0, target.stat().st_uid,
+                                                                       self.parent.stat().st_uid):
             raise UserError(f"{self.option}: {text!r} belongs to another user in a sticky folder and cannot be "
                             "replaced")
 
@@ -187,6 +188,8 @@ def _host() -> str:
 
 
 def _alive(pid: int) -> bool:
+    if os.name == "nt":  # os.kill would send a signal there, not probe: never clean up on Windows
+        return True
     try:
         os.kill(pid, 0)
     except ProcessLookupError:

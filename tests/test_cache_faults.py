@@ -148,3 +148,15 @@ def test_library_without_its_integrity_record_is_not_trusted(cache):
     assert verify(library) == "no integrity record"
     record.write_text(saved)
     assert verify(library) == ""
+
+
+def test_generate_check_names_a_hand_edited_file(tmp_path, capsys):
+    from modelgen.cli import main
+
+    assert main(["generate", "hoffmann_coulomb", "--out", str(tmp_path)]) == 0
+    source = tmp_path / "hoffmann_coulomb" / "hoffmann_coulomb.c"
+    assert main(["generate", "hoffmann_coulomb", "--check", "--out", str(tmp_path)]) == 0
+    source.write_text(source.read_text().replace("#include <math.h>", "#include <math.h>\n/* tuned by hand */", 1))
+    capsys.readouterr()
+    assert main(["generate", "hoffmann_coulomb", "--check", "--out", str(tmp_path)]) == 1
+    assert str(source) in capsys.readouterr().err

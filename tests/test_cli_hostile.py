@@ -51,7 +51,7 @@ def _closed_port() -> int:
 RUN = [
     (["--seed", "-1"], "'--seed': -1 is not in the range"),
     (["--seed", "1e3"], "not a valid integer"),
-    (["--bootstrap", "100000000"], "'--bootstrap': 100000000 is not in the range 1<=x<=1000000"),
+    (["--bootstrap", "100000000"], "'--bootstrap': 100000000 is not in the range 1<=x<=100000"),
     (["--bootstrap", "0"], "'--bootstrap'"),
     (["--mc", "10000000000"], "'--mc': 10000000000 is not in the range 0<=x<=10000000"),
     (["--mc", "1.5"], "not a valid integer"),

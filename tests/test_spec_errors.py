@@ -134,7 +134,8 @@ def test_missing_default_and_missing_file(files):
 
 
 def test_name_clash_between_law_and_mechanics(files):
-    model = files("ostermeyer.toml", "T0 = { default", "k1 = { default = 1.0, unit = \"\", description = \"\" }\nT0 = { default")
+    model = files("ostermeyer.toml", "T0 = { default",
+                  "k1 = { default = 1.0, unit = \"\", description = \"\" }\nT0 = { default")
     assert "clashes" in load_error(model)
 
 
@@ -154,7 +155,8 @@ def test_cli_reports_one_line_and_exit_2(files, tmp_path):
     from modelgen.cli import main
 
     sentinel = tmp_path / "sentinel2"
-    model = files("ostermeyer.toml", 'coefficient = "mu"', f'coefficient = "__import__(\'os\').system(\'touch {sentinel}\')"')
+    model = files("ostermeyer.toml", 'coefficient = "mu"',
+                  f'coefficient = "__import__(\'os\').system(\'touch {sentinel}\')"')
     code = main(["docs", str(model), "--out", str(tmp_path / "out")])
     assert code == 2
     assert not sentinel.exists()
@@ -193,9 +195,10 @@ def test_huge_constant_powers_are_refused_before_sympy_sees_them():
 
 
 def test_keyword_and_underscore_names_are_refused(files):
-    model = files("ostermeyer.toml", "T0 = { default", "_x = { default = 1.0, unit = \"\", description = \"\" }\nT0 = { default")
+    model = files("ostermeyer.toml", "T0 = { default",
+                  "_x = { default = 1.0, unit = \"\", description = \"\" }\nT0 = { default")
     assert "'_x' is not a usable name" in load_error(model)
     files("ostermeyer.toml", "_x = ", "x_ = ")
-    model = files("hoffmann.toml", "k1 = { default = 17.5", "lambda = { default = 1.0, unit = \"\", description = \"\" }\n"
-                  "k1 = { default = 17.5")
+    model = files("hoffmann.toml", "k1 = { default = 17.5",
+                  "lambda = { default = 1.0, unit = \"\", description = \"\" }\nk1 = { default = 17.5")
     assert "'lambda' is not a usable name" in load_error(model)

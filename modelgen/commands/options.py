@@ -21,10 +21,10 @@ from ..errors import UserError
 #: seeds are non-negative 63-bit integers (numpy's SeedSequence takes any non-negative integer)
 SEED = click.IntRange(0, 2**63 - 1)
 #: bootstrap resamples
-BOOTSTRAP = click.IntRange(1, 1_000_000)
+BOOTSTRAP = click.IntRange(1, 100_000)
 #: Monte Carlo parameter sets per model (10^7 take about 15 s per model on one core)
 MONTE_CARLO = click.IntRange(0, 10_000_000)
-#: distinct fuzzy alpha-levels: a 2-D band is searched on (2 L + 1)^2 grid points per application
+#: distinct fuzzy alpha-levels: a 2-D band is searched on (2 L - 1)^2 grid points per application
 MAX_ALPHAS = 11
 #: waiting for a Dask scheduler to answer, s
 SCHEDULER_TIMEOUT = click.FloatRange(0.1, 600.0)
