@@ -13,23 +13,33 @@ from pathlib import Path
 
 _MODELS: dict[str, object] = {}
 _EVALUATORS: dict[tuple, object] = {}
+#: model names two different loaded models share -> their paths (looking them up by name is an error)
+_AMBIGUOUS: dict[str, set[str]] = {}
 
 
 def model(name_or_path):
     """The loaded :class:`~modelgen.model.Model` of a shipped name or a model-file path.
 
-    A model loaded by path is afterwards also found by its model name. A model object
-    passed in is returned as it is.
+    A model loaded by path is afterwards also found by its model name, unless a different
+    model of the same name is loaded too: then the bare name is refused (one line) rather
+    than answered with either. A model object passed in is returned as it is.
     """
+    from .errors import UserError
     from .model import Model, load_model
 
     if isinstance(name_or_path, Model):
         return name_or_path
     key = str(name_or_path)
+    if key in _AMBIGUOUS:
+        raise UserError(f"two different models named {key!r} are loaded ({', '.join(sorted(_AMBIGUOUS[key]))}); "
+                        "refer to them by path")
     if key not in _MODELS:
         loaded = load_model(name_or_path)
         _MODELS[key] = loaded
-        _MODELS.setdefault(loaded.name, loaded)
+        other = _MODELS.setdefault(loaded.name, loaded)
+        if other is not loaded and (other.spec.hash, other.path) != (loaded.spec.hash, loaded.path):
+            _AMBIGUOUS[loaded.name] = {str(other.path), str(loaded.path)}  # never answer by name for either
+            del _MODELS[loaded.name]
     return _MODELS[key]
 
 
@@ -44,10 +54,11 @@ def evaluator(name_or_model, backend: str = "auto"):
 
 def model_with_law(law_name: str):
     """A shipped model whose friction law is named ``law_name`` and has states, or None."""
+    from . import paths
     from .model import shipped_models
 
     for name in shipped_models():
-        candidate = model(name)
+        candidate = model(paths.models_dir() / f"{name}.toml")  # by path: never ambiguous
         if candidate.spec.law.name == law_name and candidate.spec.law.states:
             return candidate
     return None
@@ -57,3 +68,4 @@ def clear() -> None:
     """Forget every loaded model and evaluator (tests; files changed on disk)."""
     _MODELS.clear()
     _EVALUATORS.clear()
+    _AMBIGUOUS.clear()

@@ -116,8 +116,9 @@ def test_compiled_library_with_a_garbage_header_is_rebuilt_in_a_new_process(cach
     path, clean, folder = cache
     libraries = [p for p in (folder / "lib").glob("block_lag-*") if not p.name.endswith(".sha256")]
     assert libraries
-    for library in libraries:
+    for library in libraries:  # a new file: this process still has the old one mapped
         data = library.read_bytes()
+        library.unlink()
         library.write_bytes(b"GARBAGE!" + data[8:])
     code = (
         "import warnings, numpy as np, modelgen\n"

@@ -258,3 +258,17 @@ def test_repeated_patterns_never_reach_the_recursion_limit(pattern, count):
         parse(text, source="f.toml", key="k", names={"x"})
     except ModelFileError as exc:
         assert "\n" not in str(exc)
+
+
+def test_two_models_of_one_name_are_never_confused(tiny):
+    """A user file named like a model loaded before is refused by bare name, not silently swapped."""
+    from modelgen.errors import UserError
+
+    registry.clear()
+    shipped = registry.model("hoffmann_coulomb")
+    tiny_models.patch(tiny, "model.toml", 'name = "block_coulomb"', 'name = "hoffmann_coulomb"')
+    user = registry.model(tiny / "model.toml")
+    assert user is not shipped and registry.model(tiny / "model.toml") is user
+    with pytest.raises(UserError, match="two different models named 'hoffmann_coulomb'"):
+        registry.model("hoffmann_coulomb")
+    registry.clear()

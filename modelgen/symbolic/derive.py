@@ -118,7 +118,6 @@ class SymbolicModel:
 #: expressions whose full expansion would have more terms than this are not expanded
 #: (cancel, expand): (x + y + z + ...)**n grows combinatorially and would stall the derivation
 MAX_EXPANSION = 400
-_PEAK = {"terms": 0}
 
 
 def expansion_terms(expr, cap: int = 10**9) -> int:
