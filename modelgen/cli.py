@@ -91,6 +91,9 @@ def main(argv: list[str] | None = None) -> int:
     except click.exceptions.Abort:
         click.echo("modelgen: aborted", err=True)
         return 130
+    except getattr(click.exceptions, "NoArgsIsHelpError", ()) as exc:  # `modelgen` or `modelgen data` alone
+        click.echo(exc.ctx.get_help())
+        return 0
     except click.UsageError as exc:
         where = exc.ctx.command_path if exc.ctx is not None else "modelgen"
         click.echo(f"modelgen: {exc.format_message()} (see '{where} --help')", err=True)

@@ -194,3 +194,9 @@ def test_a_failed_identification_chunk_becomes_failed_records():
         ("hoffmann_coulomb", 7, "failed"), ("hoffmann_ostermeyer", 7, "failed"),
         ("hoffmann_coulomb", 8, "failed"), ("hoffmann_ostermeyer", 8, "failed")]
     assert records[0].reason == "worker failed: MemoryError: worker ran out of memory"
+
+
+def test_no_command_prints_the_help(capsys):
+    assert main([]) == 0
+    out = capsys.readouterr()
+    assert out.out.startswith("Usage: modelgen") and "run" in out.out and out.err == ""
