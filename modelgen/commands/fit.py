@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import click
 
+from . import options as opt
 from .reading import read_options, reader_options
+
+#: TVR weights, s^2 (default 0.003; see modelgen.identify.tvr)
+TVR_WEIGHT = click.FloatRange(1e-12, 1e6)
 
 
 @click.command("fit")
@@ -16,17 +20,18 @@ from .reading import read_options, reader_options
               help="Output directory; parameters.csv is written there.")
 @click.option("--columns", default=None, metavar="NAME=COLUMN,...",
               help="Map documented column names to the file's, e.g. mu=COF,temperature=T_disc.")
-@click.option("--jobs", type=int, default=1, show_default=True,
-              help="Worker processes (1: in this process; 0: one per CPU).")
+@click.option("--jobs", type=opt.workers_type(0), default=1, show_default=True,
+              help=f"Worker processes (1: in this process; 0: one per usable CPU; at most {opt.max_workers()}).")
 @click.option("--refine", is_flag=True, help="Refine each fit by output error (simulate and match, casadi).")
 @click.option("--strategy", type=click.Choice(["auto", "equation-error", "algebraic", "output-error"]),
               default="auto", show_default=True, help="Identification strategy (auto: from the law and the data).")
 @click.option("--discover", is_flag=True,
               help="Also run full-library sparse regression per application; writes OUT/discovery.csv.")
-@click.option("--discover-degree", type=int, default=3, show_default=True,
+@click.option("--discover-degree", type=click.IntRange(1, 4), default=3, show_default=True,
               help="Total degree of the discovery library (3: 20 terms for two states and one input feature).")
-@click.option("--alpha-mu", type=float, default=None, help="TVR weight for the COF, s^2.")
-@click.option("--alpha-T", "alpha_T", type=float, default=None, help="TVR weight for the temperature, s^2.")
+@click.option("--alpha-mu", type=TVR_WEIGHT, default=None, help="TVR weight for the COF, s^2 (1e-12..1e6).")
+@click.option("--alpha-T", "alpha_T", type=TVR_WEIGHT, default=None,
+              help="TVR weight for the temperature, s^2 (1e-12..1e6).")
 @reader_options
 def command(data, model, out, columns, jobs, refine, strategy, discover, discover_degree, alpha_mu, alpha_T, contact,
             max_gap, force_offset):
@@ -38,33 +43,31 @@ def command(data, model, out, columns, jobs, refine, strategy, discover, discove
     (samples trimmed outside the loaded phase, bridged, force offset). Applications the
     reader rejected are kept with their reason. When every application failed,
     parameters.csv is still written and the command exits with status 2 and one line.
+    With --discover, OUT/discovery.csv lists the terms full-library sparse regression
+    finds per application.
     """
-    import os
-    from pathlib import Path
+    import math
 
     from ..data import default_procedure, open_procedure, parse_column_mapping
     from ..errors import UserError
     from ..identify.fit import FitOptions, fit_procedure, parameter_rows, prepare
     from ..model import load_model
 
-    reading = read_options(contact, max_gap, force_offset)   # checked before any work
+    options = {"refine": refine, "strategy": strategy}
+    for name, value in (("alpha_mu", alpha_mu), ("alpha_T", alpha_T)):
+        if value is not None:
+            if not math.isfinite(value):
+                raise UserError(f"--{name.replace('_', '-')} must be a finite number, got {value}")
+            options[name] = value
+    column_map = parse_column_mapping(columns)
+    reading = read_options(contact, max_gap, force_offset)
+    out_dir = opt.writable_folder(out)  # before any work
     model_obj = load_model(model)
     law = model_obj.symbolic.friction_law
-    options = {"refine": refine, "strategy": strategy}
-    if alpha_mu is not None:
-        options["alpha_mu"] = alpha_mu
-    if alpha_T is not None:
-        options["alpha_T"] = alpha_T
-    for name in ("alpha_mu", "alpha_T"):
-        if name in options and not options[name] > 0:
-            raise UserError(f"--{name.replace('_', '-')} must be positive, got {options[name]}")
-    procedure = open_procedure(data if data else default_procedure(), columns=parse_column_mapping(columns),
-                               options=reading)
+    procedure = open_procedure(data if data else default_procedure(), columns=column_map, options=reading)
     procedure.require_usable()
     prepared = prepare(law)
-    workers = (os.cpu_count() or 1) if jobs == 0 else jobs
-    if workers < 1:
-        raise UserError(f"--jobs must be >= 0, got {jobs}")
+    workers = opt.usable_cpus() if jobs == 0 else jobs
     if workers == 1:
         fits = fit_procedure(procedure, prepared, options=FitOptions(**options))
     else:
@@ -72,11 +75,6 @@ def command(data, model, out, columns, jobs, refine, strategy, discover, discove
 
         with ProcessExecutor(workers) as executor:
             fits = fit_procedure(procedure, prepared, executor=executor, options=FitOptions(**options))
-    out_dir = Path(out)
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"cannot create output directory: {exc.strerror}", source=str(out_dir)) from None
     target = out_dir / "parameters.csv"
     _write_csv(target, parameter_rows(fits), ["application", "law", "status", "strategy", "reason"])
     counts = {s: sum(f.status == s for f in fits) for s in ("ok", "non-identifiable", "failed")}
@@ -92,10 +90,7 @@ def command(data, model, out, columns, jobs, refine, strategy, discover, discove
     if discover:
         from ..identify.discovery import discover_procedure, discovery_rows
 
-        if discover_degree < 1:
-            raise UserError(f"--discover-degree must be >= 1, got {discover_degree}")
-        found = discover_procedure(procedure, law, degree=discover_degree)
-        rows = discovery_rows(found)
+        rows = discovery_rows(discover_procedure(procedure, law, degree=discover_degree))
         _write_csv(out_dir / "discovery.csv", rows, ["application", "status"])
         agree = sum(1 for r in rows if r.get("matches_law") is True)
         click.echo(f"discovery: {agree} of {len(rows)} applications recover the law's terms -> "

@@ -16,14 +16,13 @@ A term may appear several times (``K1 + 2*K1``): its coefficients are added.
 from __future__ import annotations
 
 from ..errors import ModelFileError
+from ..symbolic.expressions import children
 
 ONE = ("num", "1")
-_OPERATORS = {"add": "+", "sub": "-", "mul": "*", "div": "/", "pow": "**"}
-_PRECEDENCE = {"add": 1, "sub": 1, "mul": 2, "div": 2, "neg": 3, "pow": 4}
 
 
 def text(tree) -> str:
-    """Render a tree back to expression text (for messages and docs)."""
+    """Render a tree back to expression text (for messages)."""
     kind = tree[0]
     if kind in ("num", "name"):
         return tree[1]
@@ -32,16 +31,13 @@ def text(tree) -> str:
     if kind == "call":
         return f"{tree[1]}({', '.join(text(arg) for arg in tree[2])})"
     if kind == "neg":
-        inner = text(tree[1])
-        return f"-({inner})" if _PRECEDENCE.get(tree[1][0], 9) <= 2 else f"-{inner}"
-    left, right = text(tree[1]), text(tree[2])
-    mine = _PRECEDENCE[kind]
-    if _PRECEDENCE.get(tree[1][0], 9) < mine or (kind == "pow" and tree[1][0] == "pow"):
-        left = f"({left})"
-    right_kind = tree[2][0]
-    if _PRECEDENCE.get(right_kind, 9) < mine or (_PRECEDENCE.get(right_kind, 9) == mine and kind in ("sub", "div")):
-        right = f"({right})"
-    return f"{left} {_OPERATORS[kind]} {right}" if kind in ("add", "sub") else f"{left}{_OPERATORS[kind]}{right}"
+        return f"-({text(tree[1])})"
+    if kind == "inv":
+        return f"1/({text(tree[1])})"
+    if kind == "pow":
+        return f"({text(tree[1])})**({text(tree[2])})"
+    joined = " + ".join if kind == "add" else "*".join
+    return joined(f"({text(child)})" if child[0] in ("add", "neg") else text(child) for child in tree[1])
 
 
 class _NotAffine(Exception):
@@ -51,29 +47,38 @@ class _NotAffine(Exception):
 
 
 def _matrices_in(tree, matrices) -> list[str]:
-    if tree[0] == "name":
-        return [tree[1]] if tree[1] in matrices else []
-    if tree[0] in ("num", "dot"):
-        return []
-    children = tree[2] if tree[0] == "call" else tree[1:]
-    return [name for child in children for name in _matrices_in(child, matrices)]
-
-
-def _scale(terms: dict, factor, right: bool = False) -> dict:
-    return {name: (("mul", coef, factor) if right else ("mul", factor, coef)) for name, coef in terms.items()}
+    found, stack = [], [tree]
+    while stack:
+        node = stack.pop()
+        if node[0] == "name" and node[1] in matrices:
+            found.append(node[1])
+        stack.extend(reversed(children(node)))
+    return found
 
 
 def _sum(tree, matrices) -> dict:
-    (lt, ls), (rt, rs) = _decompose(tree[1], matrices), _decompose(tree[2], matrices)
-    scalar = ls if ls is not None else rs
-    if scalar is not None:
-        raise _NotAffine(f"the scalar {text(scalar)!r} is added to a matrix (a sum of matrices needs a "
-                         "matrix in every term; write the identity as a matrix file)", tree)
-    out = dict(lt)
-    for name, coef in rt.items():
-        coef = ("neg", coef) if tree[0] == "sub" else coef
-        out[name] = ("add", out[name], coef) if name in out else coef
+    out: dict = {}
+    for child in tree[1]:
+        terms, scalar = _decompose(child, matrices)
+        if scalar is not None:
+            shown = scalar[1] if scalar[0] == "neg" else scalar  # a - b is a + (-b): name b
+            raise _NotAffine(f"the scalar {text(shown)!r} is added to a matrix (a sum of matrices needs a "
+                             "matrix in every term; write the identity as a matrix file)", tree)
+        for name, coef in terms.items():
+            out[name] = ("add", (out[name], coef)) if name in out else coef
     return out
+
+
+def _product(tree, matrices) -> dict:
+    with_matrix = [child for child in tree[1] if _matrices_in(child, matrices)]
+    if len(with_matrix) > 1:
+        raise _NotAffine(f"product of two matrix expressions {text(tree)!r}", tree)
+    factor = with_matrix[0]
+    if factor[0] == "inv":
+        raise _NotAffine(f"matrix {_matrices_in(factor, matrices)[0]!r} in a denominator", tree)
+    terms, _ = _decompose(factor, matrices)
+    scalars = tuple(child for child in tree[1] if child is not factor)
+    return {name: ("mul", (*scalars, coef)) for name, coef in terms.items()}
 
 
 def _decompose(tree, matrices) -> tuple[dict, object]:
@@ -86,18 +91,12 @@ def _decompose(tree, matrices) -> tuple[dict, object]:
     if kind == "neg":
         terms, _ = _decompose(tree[1], matrices)
         return {name: ("neg", coef) for name, coef in terms.items()}, None
-    if kind in ("add", "sub"):
+    if kind == "add":
         return _sum(tree, matrices), None
     if kind == "mul":
-        (lt, ls), (rt, rs) = _decompose(tree[1], matrices), _decompose(tree[2], matrices)
-        if lt and rt:
-            raise _NotAffine(f"product of two matrix expressions {text(tree)!r}", tree)
-        return (_scale(rt, ls) if ls is not None else _scale(lt, rs, right=True)), None
-    if kind == "div":
-        if _matrices_in(tree[2], matrices):
-            raise _NotAffine(f"matrix {_matrices_in(tree[2], matrices)[0]!r} in a denominator", tree)
-        terms, _ = _decompose(tree[1], matrices)
-        return {name: ("div", coef, tree[2]) for name, coef in terms.items()}, None
+        return _product(tree, matrices), None
+    if kind == "inv":
+        raise _NotAffine(f"matrix {_matrices_in(tree, matrices)[0]!r} in a denominator", tree)
     if kind == "pow":
         raise _NotAffine(f"matrix {_matrices_in(tree, matrices)[0]!r} in a power", tree)
     if kind == "call":

@@ -37,6 +37,9 @@ import numpy as np
 from ..errors import UserError
 
 METHODS = ("moving-block", "stationary", "iid")
+#: resample indices are drawn in blocks of at most this many, so memory stays bounded for
+#: any number of resamples (all at once when they fit: the historical random stream)
+BLOCK = 1 << 24
 DEFAULT_METHOD = "moving-block"
 
 
@@ -218,11 +221,16 @@ def bootstrap_p_stable(curves: dict[str, np.ndarray], *, n_boot: int = 2000, see
     b = 1.0 if method == "iid" else float(block_length)
     meta["block_length"] = float(round(b)) if method == "moving-block" else b
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0xB007]))
-    idx = resample_indices(rng, n, int(n_boot), method, b)
+    rows = max(1, BLOCK // n)
+    draws = np.empty((len(names), int(n_boot)))             # (n_curves, n_boot)
+    for start in range(0, int(n_boot), rows):
+        stop = min(start + rows, int(n_boot))
+        idx = resample_indices(rng, n, stop - start, method, b)
+        for k, row in enumerate(stable):
+            draws[k, start:stop] = row[idx].mean(axis=1)
     tail = 100.0 * (1.0 - level) / 2.0
-    for row, name in zip(stable, names):
-        draws = row[idx].mean(axis=1)                     # (n_boot,)
-        lo, hi = np.percentile(draws, [tail, 100.0 - tail])
-        out[name] = {"lo": float(lo), "hi": float(hi), "std": float(draws.std(ddof=1)),
+    for k, (row, name) in enumerate(zip(stable, names)):
+        lo, hi = np.percentile(draws[k], [tail, 100.0 - tail])
+        out[name] = {"lo": float(lo), "hi": float(hi), "std": float(draws[k].std(ddof=1)),
                      "estimate": float(row.mean())}
     return out
