@@ -51,8 +51,8 @@ def main() -> int:
     refit = BatchRefit(ok)
 
     problems[stateful] = (extremes.refit_objective(refit, max_real_law), fuzzy.Grid(2),
-                          np.array([[f.mu_band[0], f.T_band[0]] for f in ok]),
-                          np.array([[f.mu_band[1], f.T_band[1]] for f in ok]))
+                          np.array([[f.bands["mu"][0], f.bands["T_p"][0]] for f in ok]),
+                          np.array([[f.bands["mu"][1], f.bands["T_p"][1]] for f in ok]))
     cfits = [f for f in fits if f.coulomb and np.isfinite(f.coulomb.get("mu_mean", np.nan))]
     mean = np.array([f.coulomb["mu_mean"] for f in cfits])
     ev_c = registry.evaluator(plain, "auto")

@@ -46,8 +46,8 @@ def main() -> int:
           + ", ".join(f"{k} {100 * v:.1f} %" for k, v in zip(names, np.median(rel_se, axis=0))))
 
     grid = fuzzy.Grid(2)
-    lo = np.minimum(np.array([[f.mu_band[0], f.T_band[0]] for f in ok]), 0.0)
-    hi = np.maximum(np.array([[f.mu_band[1], f.T_band[1]] for f in ok]), 0.0)
+    lo = np.minimum(np.array([[f.bands["mu"][0], f.bands["T_p"][0]] for f in ok]), 0.0)
+    hi = np.maximum(np.array([[f.bands["mu"][1], f.bands["T_p"][1]] for f in ok]), 0.0)
     pts = grid.points
     shifts = np.where(pts[None] >= 0, pts[None] * hi[:, None], -pts[None] * lo[:, None])
     t0 = time.perf_counter()

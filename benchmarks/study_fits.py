@@ -18,8 +18,7 @@ def fit_procedure(path: Path | None = None, applications: int | None = None):
     from modelgen import registry
     from modelgen.data import default_procedure, open_procedure, scaling
     from modelgen.identify.fit import fit_application
-    from modelgen.uq.study import reference_power
-    from modelgen.uq.tasks import prepared_law
+    from modelgen.uq.tasks import law_of, prepared_law
 
     path = path or default_procedure()
     proc = open_procedure(path)
@@ -28,11 +27,13 @@ def fit_procedure(path: Path | None = None, applications: int | None = None):
     t0 = time.perf_counter()
     fits = [fit_application(a, law) for a in apps]
     label = f"{len(apps)} applications of {Path(path).name}, fitted in {time.perf_counter() - t0:.1f} s"
-    s = scaling.scale_factor(reference_power(STATEFUL, "auto"), scaling.reference_power(proc))
+    model = registry.model(STATEFUL)
+    s = scaling.scale_factor(scaling.operating_point(model, "auto")["q"], scaling.reference_power(proc))
     names = list(law.params)
     ev = registry.evaluator(STATEFUL, "auto")
+    symbolic_law = law_of(model)
 
     def max_real_law(P):
-        return ev.max_real(scaling.to_model_units({k: P[:, j] for j, k in enumerate(names)}, s))
+        return ev.max_real(scaling.to_model_units({k: P[:, j] for j, k in enumerate(names)}, s, symbolic_law))
 
     return fits, names, s, max_real_law, label

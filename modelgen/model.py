@@ -131,10 +131,11 @@ def cache_path(spec: ModelSpec) -> Path:
 
     from . import staleness
     from .symbolic import derive as symbolic
-    from .symbolic import expressions
+    from .symbolic import expressions, similarity
     from .symbolic import spec as spec_module
 
-    code = staleness.inputs_hash((Path(m.__file__).name, Path(m.__file__)) for m in (symbolic, expressions, spec_module))
+    code = staleness.inputs_hash((Path(m.__file__).name, Path(m.__file__))
+                                 for m in (symbolic, expressions, spec_module, similarity))
     key = (f"{spec.name}-{spec.hash[:16]}-v{symbolic.SYMBOLIC_VERSION}-{code[:12]}"
            f"-sympy{sympy.__version__}.pickle")
     return paths.cache_dir() / "symbolic" / key

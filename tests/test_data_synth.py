@@ -477,7 +477,11 @@ def test_mean_cof_spread_and_temperature(default):
 def test_nominal_stability_probability_both_models(default):
     """P(stable) between 0.2 and 0.8 for Coulomb (mean COF) and Ostermeyer (true parameters)."""
     import modelgen
-    from modelgen.data.scaling import reference_power, scale_factor, steady_state, to_model_units
+    from modelgen.data.scaling import reference_power, scale_factor, to_model_units
+
+    def steady_state(p, power):     # the Ostermeyer law's steady state at |r| = power
+        T = p["T0"] + p["epsilon"] * power
+        return p["gamma"] * T / (p["beta"] + power), T
 
     coulomb = modelgen.load_model("hoffmann_coulomb").evaluator("numpy")
     means = default.measured["mu"].mean(axis=1)
@@ -490,7 +494,7 @@ def test_nominal_stability_probability_both_models(default):
     mu_ref, _ = steady_state(default.params, p_ref)
     assert 0.2 < np.mean(mu_ref < COULOMB_CRITICAL_MU) < 0.8
     s = scale_factor(r_ref, p_ref)
-    p_oster = np.mean(model.evaluator("numpy").max_real(to_model_units(default.params, s)) < 0)
+    p_oster = np.mean(model.evaluator("numpy").max_real(to_model_units(default.params, s, model.law)) < 0)
     assert 0.2 < p_coulomb < 0.8 and 0.2 < p_oster < 0.8  # measured 0.40 and 0.43
 
 

@@ -22,31 +22,38 @@ TVR_WEIGHT = click.FloatRange(1e-12, 1e6)
               help="Map documented column names to the file's, e.g. mu=COF,temperature=T_disc.")
 @click.option("--jobs", type=opt.workers_type(0), default=1, show_default=True,
               help=f"Worker processes (1: in this process; 0: one per usable CPU; at most {opt.max_workers()}).")
-@click.option("--refine", is_flag=True, help="Refine each fit by output error (simulate and match).")
+@click.option("--refine", is_flag=True, help="Refine each fit by output error (simulate and match, casadi).")
+@click.option("--strategy", type=click.Choice(["auto", "equation-error", "algebraic", "output-error"]),
+              default="auto", show_default=True, help="Identification strategy (auto: from the law and the data).")
+@click.option("--discover", is_flag=True,
+              help="Also run full-library sparse regression per application; writes OUT/discovery.csv.")
+@click.option("--discover-degree", type=click.IntRange(1, 4), default=3, show_default=True,
+              help="Total degree of the discovery library (3: 20 terms for two states and one input feature).")
 @click.option("--alpha-mu", type=TVR_WEIGHT, default=None, help="TVR weight for the COF, s^2 (1e-12..1e6).")
 @click.option("--alpha-T", "alpha_T", type=TVR_WEIGHT, default=None,
               help="TVR weight for the temperature, s^2 (1e-12..1e6).")
 @reader_options
-def command(data, model, out, columns, jobs, refine, alpha_mu, alpha_T, contact, max_gap, force_offset):
+def command(data, model, out, columns, jobs, refine, strategy, discover, discover_degree, alpha_mu, alpha_T, contact,
+            max_gap, force_offset):
     """Fit the friction law of MODEL to each application; write OUT/parameters.csv.
 
-    One row per application: the law parameters (tribometer units), the smoothed COF
-    mean/min/max, the bias bands, diagnostics, a status (ok, non-identifiable, failed)
-    and the reason, and the reader's decisions (samples trimmed outside the loaded phase,
-    bridged, force offset). Applications the reader rejected are kept with their reason.
-    When every application failed, parameters.csv is still written and the command exits
-    with status 2 and one line.
+    One row per application: the strategy, the law parameters (tribometer units) and
+    their standard errors, the smoothed COF mean/min/max, the bias bands, diagnostics, a
+    status (ok, non-identifiable, failed) and the reason, and the reader's decisions
+    (samples trimmed outside the loaded phase, bridged, force offset). Applications the
+    reader rejected are kept with their reason. When every application failed,
+    parameters.csv is still written and the command exits with status 2 and one line.
+    With --discover, OUT/discovery.csv lists the terms full-library sparse regression
+    finds per application.
     """
-    import csv
     import math
 
-    from ..atomic import atomic_path
     from ..data import default_procedure, open_procedure, parse_column_mapping
     from ..errors import UserError
     from ..identify.fit import FitOptions, fit_procedure, parameter_rows, prepare
     from ..model import load_model
 
-    options = {"refine": refine}
+    options = {"refine": refine, "strategy": strategy}
     for name, value in (("alpha_mu", alpha_mu), ("alpha_T", alpha_T)):
         if value is not None:
             if not math.isfinite(value):
@@ -68,20 +75,36 @@ def command(data, model, out, columns, jobs, refine, alpha_mu, alpha_T, contact,
 
         with ProcessExecutor(workers) as executor:
             fits = fit_procedure(procedure, prepared, executor=executor, options=FitOptions(**options))
-    rows = parameter_rows(fits)
     target = out_dir / "parameters.csv"
-    fields = list(rows[0]) if rows else ["application", "law", "status", "reason"]
-    with atomic_path(target) as tmp, open(tmp, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=fields)
-        writer.writeheader()
-        for row in rows:
-            writer.writerow({k: (f"{v:.10g}" if isinstance(v, float) else v) for k, v in row.items()})
+    _write_csv(target, parameter_rows(fits), ["application", "law", "status", "strategy", "reason"])
     counts = {s: sum(f.status == s for f in fits) for s in ("ok", "non-identifiable", "failed")}
     if not counts["ok"] and not counts["non-identifiable"]:
         from ..data.reasons import no_usable
 
         raise no_usable(len(fits), [f.reason for f in fits], source=str(procedure.path),
                         prefix=f"{model_obj.name}: ", suffix=f"; per application in {target}")
-    click.echo(f"fitted {law.name} to {len(fits)} applications "
+    used = sorted({f.strategy for f in fits if f.strategy})
+    click.echo(f"fitted {law.name} to {len(fits)} applications by {', '.join(used) or 'no strategy'} "
                f"({counts['ok']} ok, {counts['non-identifiable']} non-identifiable, {counts['failed']} failed)"
                f" -> {target}")
+    if discover:
+        from ..identify.discovery import discover_procedure, discovery_rows
+
+        rows = discovery_rows(discover_procedure(procedure, law, degree=discover_degree))
+        _write_csv(out_dir / "discovery.csv", rows, ["application", "status"])
+        agree = sum(1 for r in rows if r.get("matches_law") is True)
+        click.echo(f"discovery: {agree} of {len(rows)} applications recover the law's terms -> "
+                   f"{out_dir / 'discovery.csv'}")
+
+
+def _write_csv(target, rows, default_fields):
+    import csv
+
+    from ..atomic import atomic_path
+
+    fields = list(rows[0]) if rows else default_fields
+    with atomic_path(target) as tmp, open(tmp, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=fields)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: (f"{v:.10g}" if isinstance(v, float) else v) for k, v in row.items()})

@@ -36,10 +36,15 @@ from .reading import read_options, reader_options
               show_default=True, help="Resampling of the applications in procedure order (block length from the data).")
 @click.option("--backend", type=click.Choice(["auto", "c", "numpy", "reference"]), default="auto",
               show_default=True, help="Evaluator of the eigenvalues.")
+@click.option("--refine", is_flag=True,
+              help="Refine equation-error fits by output error (casadi) where that fits the data better.")
+@click.option("--fit-strategy", "fit_strategy", default="auto", show_default=True,
+              type=click.Choice(["auto", "equation-error", "algebraic", "output-error"]),
+              help="Identification strategy for every law (auto: from each law and the data).")
 @reader_options
 @click.option("--quiet", is_flag=True, help="No progress output.")
 def command(data, columns, models, out_dir, seed, workers, scheduler, scheduler_timeout, mc, alphas, n_boot,
-            bootstrap_method, backend, contact, max_gap, force_offset, quiet):
+            bootstrap_method, backend, refine, fit_strategy, contact, max_gap, force_offset, quiet):
     """Probability of stability of the brake model per friction model, as a fuzzy number.
 
     Identifies each friction law per application, propagates the aleatory spread (empirical
@@ -61,8 +66,12 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, scheduler_
     column_map = parse_column_mapping(columns) or None
     reading = read_options(contact, max_gap, force_offset)
     opt.load_models(names)
+    fit_options = {"refine": True} if refine else {}
+    if fit_strategy != "auto":
+        fit_options["strategy"] = fit_strategy
     options = StudyOptions(models=names, alphas=alpha_levels, seed=seed, n_boot=n_boot,
-                           bootstrap_method=bootstrap_method, mc=mc, backend=backend, read_options=reading)
+                           bootstrap_method=bootstrap_method, mc=mc, backend=backend,
+                           fit_options=fit_options or None, read_options=reading)
     stages = Stages(quiet=quiet)
     with StagedFolder(out_dir, replaceable=is_output_file) as staging:
         with make_executor(workers=workers, scheduler=address, timeout=scheduler_timeout) as executor:

@@ -20,8 +20,7 @@ from ..atomic import write_bytes, write_text
 from ..data.validate import READER_COLUMNS
 from .html import FigureItem, render
 
-_BASE_COLUMNS = ["model", "application", "status", "reason", "mu_mean", "mu_min", "mu_max",
-                 "band_mu_lo", "band_mu_hi", "band_T_lo", "band_T_hi"]
+_BASE_COLUMNS = ["model", "application", "status", "strategy", "reason", "mu_mean", "mu_min", "mu_max"]
 _TAIL_COLUMNS = ["max_re_nominal", "max_re_min", "max_re_max", "stable_nominal"]
 #: names of the files a study writes (figures per model carry the model name)
 OUTPUT_PATTERNS = ("summary.json", "applications.csv", "report.html", "mean_cof_histogram.png", "cdf_*.png",
@@ -71,41 +70,50 @@ def _fmt(v) -> str:
     return str(v)
 
 
+def _columns(result) -> tuple[list[str], list[str]]:
+    """Band columns and parameter columns (with ``<name>_model`` for rescaled laws)."""
+    param_cols: list[str] = []
+    band_cols: list[str] = []
+    for ms in result.models.values():
+        rescaled = "similarity" in ms.summary
+        for output in ms.summary.get("bands", []):
+            band_cols += [c for c in (f"band_{output}_lo", f"band_{output}_hi") if c not in band_cols]
+        for k in ms.parameter_names:
+            param_cols += [c for c in (k, f"{k}_model" if rescaled else None) if c and c not in param_cols]
+    return band_cols, param_cols
+
+
+def _row(ms, i: int, rec) -> dict:
+    row = {"model": ms.name, "application": rec.application, "status": rec.status,
+           "strategy": rec.strategy, "reason": rec.reason}
+    row.update({k: rec.coulomb.get(k) for k in ("mu_mean", "mu_min", "mu_max")})
+    for output, (lo, hi) in rec.bands.items():
+        row[f"band_{output}_lo"], row[f"band_{output}_hi"] = lo, hi
+    rescaled = "similarity" in ms.summary
+    for k in ms.parameter_names:
+        row[k] = rec.params.get(k)
+        if rescaled:
+            row[f"{k}_model"] = ms.params_model[k][i]
+    nominal = ms.nominal[i]
+    row["max_re_nominal"], row["max_re_min"], row["max_re_max"] = nominal, ms.lower[i], ms.upper[i]
+    row["stable_nominal"] = bool(nominal < 0) if np.isfinite(nominal) else None
+    return row
+
+
 def application_rows(result) -> tuple[list[str], list[dict]]:
     """Columns and rows of applications.csv: one row per model and application.
 
     Law parameters are in tribometer units (as identified) with the model-unit value in
-    ``<name>_model`` for laws that are rescaled; max Re in 1/s; then the reader's decisions
-    about the application (:data:`~modelgen.data.validate.READER_COLUMNS`: rows trimmed
-    outside the loaded phase, samples bridged, force offset estimated and subtracted, N).
+    ``<name>_model`` for laws that are rescaled (their ``[similarity]``); bands per band
+    output ``band_<output>_lo/hi``; max Re in 1/s; then the reader's decisions about the
+    application (:data:`~modelgen.data.validate.READER_COLUMNS`: rows trimmed outside the
+    loaded phase, samples bridged, force offset estimated and subtracted, N).
     """
-    param_cols: list[str] = []
-    for ms in result.models.values():
-        for k in ms.parameter_names:
-            if k not in param_cols:
-                param_cols.append(k)
-            if ms.grid.dim == 2 and f"{k}_model" not in param_cols:
-                param_cols.append(f"{k}_model")
-    rows = []
-    for ms in result.models.values():
-        for i, rec in enumerate(ms.records):
-            row = {"model": ms.name, "application": rec.application, "status": rec.status,
-                   "reason": rec.reason}
-            row.update({k: rec.coulomb.get(k) for k in ("mu_mean", "mu_min", "mu_max")})
-            if "mu" in rec.bands:
-                row["band_mu_lo"], row["band_mu_hi"] = rec.bands["mu"]
-            if "T_p" in rec.bands:
-                row["band_T_lo"], row["band_T_hi"] = rec.bands["T_p"]
-            for k in ms.parameter_names:
-                row[k] = rec.params.get(k)
-                if ms.grid.dim == 2:
-                    row[f"{k}_model"] = ms.params_model[k][i]
-            nominal = ms.nominal[i]
-            row["max_re_nominal"], row["max_re_min"], row["max_re_max"] = nominal, ms.lower[i], ms.upper[i]
-            row["stable_nominal"] = bool(nominal < 0) if np.isfinite(nominal) else None
-            row.update(getattr(result, "reader", {}).get(rec.application, {}))
-            rows.append(row)
-    return _BASE_COLUMNS + param_cols + _TAIL_COLUMNS + list(READER_COLUMNS), rows
+    band_cols, param_cols = _columns(result)
+    reader = getattr(result, "reader", {})
+    rows = [{**_row(ms, i, rec), **reader.get(rec.application, {})}
+            for ms in result.models.values() for i, rec in enumerate(ms.records)]
+    return _BASE_COLUMNS + band_cols + param_cols + _TAIL_COLUMNS + list(READER_COLUMNS), rows
 
 
 def applications_csv(result) -> str:
@@ -136,7 +144,7 @@ def build_figures(result) -> list[FigureItem]:
             f"give P(stable) = {p['nominal']:.3f} with the α = 0 interval [{p['min']:.3f}, {p['max']:.3f}].",
             F.stability_cdfs(f"{ms.label} friction model", ms.nominal, ms.lower, ms.upper, p)))
     for name, ms in models.items():
-        if ms.grid.dim == 2:
+        if "similarity" in ms.summary or ms.summary.get("friction_law_states"):
             items.append(FigureItem(
                 f"parameters_{name}.png", f"{ms.label}: identified parameters (paper Fig. 12)",
                 "Histograms of the friction-law parameters identified per application, in model units "
@@ -152,7 +160,7 @@ def build_figures(result) -> list[FigureItem]:
                 "Measured minus modelled signal over the application (left) and its histogram (right). "
                 "The range of the bias is the application's model-error band.",
                 F.bias_terms(f"{ms.label}, application #{ex['application']}", ex["time"], b,
-                             {"T_p": "°C"})))
+                             _units(ms))))
     if len(models) > 1:
         items.append(FigureItem(
             "comparison_nominal.png", "Nominal max Re(λ) of the friction models (paper Fig. 15)",
@@ -182,6 +190,11 @@ def build_figures(result) -> list[FigureItem]:
         "grid over each band); bars: bootstrap confidence interval of the nominal value from the finite "
         "number of applications.", F.fuzzy_membership(fz)))
     return items
+
+
+def _units(ms) -> dict:
+    """Units of the band outputs of a model (for the bias figure axes)."""
+    return {k: u for k, u in ms.output_units.items() if u not in ("", "-")}
 
 
 def failures(result) -> list[dict]:

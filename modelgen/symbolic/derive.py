@@ -37,7 +37,8 @@ import sympy as sp
 
 from . import expressions
 from ..errors import ModelFileError
-from .spec import LawSpec, ModelSpec
+from .similarity import check_similarity
+from .spec import FitSpec, LawSpec, ModelSpec
 
 #: bump when the derivation changes; part of the on-disk cache key
 SYMBOLIC_VERSION = 1
@@ -50,6 +51,14 @@ class FrictionLaw:
     ``rates``: Matrix (n_states, 1) of d(states)/dt in states, inputs and params;
     ``coefficient``: the coefficient of friction (a state or a parameter expression);
     ``measured``: symbol name -> measurement column.
+    ``outputs``: compared output name -> (measurement column, sympy expression in states,
+    inputs and params) — every measured state and the coefficient (``LawSpec.outputs``);
+    ``bands``: the outputs that carry model-error bands, in order;
+    ``similarity``: None (not declared) or {"quantity": sympy expression of the inputs,
+    "text": as written, "exponents": name -> {"quantity": e, "time": e}};
+    ``fit``: the law file's :class:`~modelgen.symbolic.spec.FitSpec`;
+    ``defaults``: parameter name -> default value (the composed model's overrides applied);
+    ``units``: parameter and state name -> unit text; ``source``: the law file's path.
     """
 
     name: str
@@ -61,6 +70,25 @@ class FrictionLaw:
     coefficient: sp.Expr
     measured: dict[str, str]
     definitions: dict = field(default_factory=dict)
+    outputs: dict = field(default_factory=dict)
+    bands: tuple = ()
+    similarity: dict | None = None
+    fit: FitSpec = field(default_factory=FitSpec)
+    defaults: dict = field(default_factory=dict)
+    units: dict = field(default_factory=dict)
+    source: str = ""
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.params)
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.states)
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.inputs)
 
 
 @dataclass
@@ -103,6 +131,10 @@ class SymbolicModel:
     # (eq. symbol, coefficients highest power first) of the polynomial the chain starts from
     equilibrium_polynomial: tuple | None = None
     parameter_defaults: dict = field(default_factory=dict)  # Symbol -> default value
+    # contact quantity -> expression in params and equilibrium symbols (velocities zero)
+    # at the mechanics' declared operating point; None when it declares none
+    operating_point: dict | None = None
+    operating_point_description: str = ""
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
@@ -170,8 +202,10 @@ def friction_law(law: LawSpec, check=None) -> tuple[FrictionLaw, dict]:
     """The friction law of a law file alone in sympy, and its namespace (name -> expression).
 
     Parameters, inputs and states are real symbols named as in the file; definitions are
-    expanded in place. Used by :func:`derive` and by anything that needs the law without a
-    mechanics (e.g. the synthetic procedure generator). ``check(tree, namespace, key)``,
+    expanded in place; the law file's facts (outputs, bands, similarity, fit settings,
+    units, defaults) come along, and the similarity declaration is checked. Used by
+    :func:`derive` (which applies a composed model's default overrides) and by anything
+    that needs the law without a mechanics (e.g. the synthetic procedure generator). ``check(tree, namespace, key)``,
     when given, builds each expression instead of :func:`expressions.to_sympy` (the
     derivation passes one that refuses non-finite and complex values, naming the key).
     """
@@ -188,8 +222,16 @@ def friction_law(law: LawSpec, check=None) -> tuple[FrictionLaw, dict]:
     rates = sp.Matrix([build(s.rate, namespace, f"states.{s.name}.rate") for s in law.states]) if states \
         else sp.zeros(0, 1)
     coefficient = build(law.coefficient, namespace, "law.coefficient")
-    return FrictionLaw(name=law.name, title=law.title, params=params, states=states, inputs=inputs, rates=rates,
-                       coefficient=coefficient, measured=dict(law.measured), definitions=law_defs), namespace
+    law_obj = FrictionLaw(
+        name=law.name, title=law.title, params=params, states=states, inputs=inputs, rates=rates,
+        coefficient=coefficient, measured=dict(law.measured), definitions=law_defs,
+        outputs=_outputs(law, namespace, coefficient), bands=tuple(law.bands), similarity=_similarity(law, namespace),
+        fit=law.fit, defaults={name: p.default for name, p in law.parameters.items()},
+        units={**{n: p.unit for n, p in law.parameters.items()}, **{s.name: s.unit for s in law.states}},
+        source=str(law.path),
+    )
+    check_similarity(law_obj)
+    return law_obj, namespace
 
 
 class _Where:
@@ -305,6 +347,7 @@ def _derive(spec: ModelSpec) -> SymbolicModel:
     positive = {name: sp.Dummy(name, positive=True) for name in _positive_contact(mech, law)}
 
     law_obj, ns_law = friction_law(law, lambda tree, namespace, key: checked(tree, namespace, law_file, key))
+    law_obj.defaults = {name: spec.parameters[name].default for name in law.parameters}
     rates_law, coefficient_law = law_obj.rates, law_obj.coefficient
     definitions.update(law_obj.definitions)
 
@@ -402,6 +445,10 @@ def _derive(spec: ModelSpec) -> SymbolicModel:
     coupling = {key: _tidy(value) for key, value in coupling.items()}
     _check_at_defaults(where, at_defaults, equilibrium, eq_syms, mad, validity, (M, D, K), A, len(coords))
 
+    operating_point = None
+    if mech.operating_point is not None:
+        operating_point = {name: _tidy(contact[name].subs(at_rest).subs(to_eq))
+                           for name in mech.operating_point.quantities}
     return SymbolicModel(
         name=spec.name, params=params, coords=coords, velocities=velocities, algebraic=algebraic,
         friction_states=fstates, mad_coords=mad, states=states, rhs=rhs, equilibrium_symbols=eq_syms,
@@ -411,7 +458,8 @@ def _derive(spec: ModelSpec) -> SymbolicModel:
         equations={"masses": masses, "forces": forces, "residuals": residuals, "coefficient": coefficient,
                    "rates": rates},
         equilibrium_notes=notes, equilibrium_chain=chain, equilibrium_polynomial=polynomial,
-        parameter_defaults=defaults,
+        parameter_defaults=defaults, operating_point=operating_point,
+        operating_point_description=mech.operating_point.description if mech.operating_point else "",
     )
 
 
@@ -472,6 +520,20 @@ def _entries(matrix):
         for j in range(matrix.cols):
             if matrix[i, j] != 0:
                 yield (i, j), matrix[i, j]
+
+
+def _outputs(law, ns_law, coefficient_law) -> dict:
+    """Output name -> (column, expression): measured states and the coefficient."""
+    states = {s.name for s in law.states}
+    return {name: (column, ns_law[name] if name in states else coefficient_law)
+            for name, column in law.outputs().items()}
+
+
+def _similarity(law, ns_law) -> dict | None:
+    if law.similarity is None:
+        return None
+    return {"quantity": expressions.to_sympy(law.similarity.quantity, ns_law), "text": law.similarity.text,
+            "exponents": {k: dict(v) for k, v in law.similarity.exponents.items()}}
 
 
 def _contact_coords(contact, coords, velocities) -> set:

@@ -23,7 +23,7 @@ The parameters go in the estimator's units; ``max_real`` is the caller's composi
 the unit transformation and the evaluator (``params (N, p) -> max Re (N,)``), e.g. for a
 law identified in tribometer units::
 
-    max_real = lambda P: ev.max_real(scaling.to_model_units(dict(zip(names, P.T)), s))
+    max_real = lambda P: ev.max_real(scaling.to_model_units(dict(zip(names, P.T)), s, law))
 
 **Reporting rule** (:func:`summarise`). Beside the model-error band, per friction model:
 the median and mean sampled standard deviation of max Re; P(stable) under identification
