@@ -1,6 +1,7 @@
 """Compile cache: atomic concurrent builds, no-compiler fallback, compiler errors surfaced."""
 
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -10,6 +11,7 @@ import numpy as np
 import pytest
 
 import modelgen
+from modelgen import paths
 from modelgen.codegen import build, evaluators
 from modelgen.errors import BuildError
 
@@ -24,6 +26,10 @@ CHILD = textwrap.dedent("""
 
 
 def test_four_processes_build_the_same_library(tmp_path):
+    # the processes share a cache without compiled libraries; the derivation is copied in,
+    # so what they race for is the build, not sympy
+    modelgen.load_model("hoffmann_ostermeyer").symbolic
+    shutil.copytree(paths.cache_dir() / "symbolic", tmp_path / "cache" / "symbolic")
     env = dict(os.environ, MODELGEN_CACHE_DIR=str(tmp_path / "cache"))
     go = tmp_path / "go"
     procs = [subprocess.Popen([sys.executable, "-c", CHILD, str(go)], env=env, stdout=subprocess.PIPE,
