@@ -5,8 +5,11 @@ seeds ``--seeds``, default 100-115) and compares, per friction model, the standa
 deviation of the nominal P(stable) over the procedures (what "another procedure on the
 same material" really does) with the mean standard error the bootstrap reports from one
 procedure, for every bootstrap method (iid, moving-block, stationary) on the same study
-arrays. A calibrated interval has ratio spread / mean SE near 1; the acceptance band of
-issue 11 is [0.6, 1.6] for both models.
+arrays, with the block length chosen as the study chooses it (one per procedure: the
+longest Politis-White length over every model's curves and the measured COF summaries)
+and, for comparison, by the former per-model rule (``moving-block (own curves)``). A
+calibrated interval has ratio spread / mean SE near 1; the acceptance band of issue 11 is
+[0.6, 1.6] for both models.
 
 The standard deviation over K procedures is itself uncertain: its standard error,
 ``sd / sqrt(2 (K - 1))`` (normal approximation), is printed beside it; use 16 or more
@@ -23,6 +26,7 @@ blocks, a shorter sequence relative to the memory). The header says which was us
 Usage (from the repository root)::
 
     python benchmarks/bench_calibration.py [--seeds 100-115] [--workers 2] [--json out.json]
+        [--fixed-blocks 1,10,40] [--model-error off]
 """
 
 from __future__ import annotations
@@ -60,29 +64,39 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def one_procedure(task: tuple) -> dict:
-    """Synthesize one procedure, run the study, bootstrap its arrays with every method
-    (and with the moving-block bootstrap at each fixed block length asked for)."""
+    """Synthesize one procedure, run the study, bootstrap its arrays with every method as the
+    study chooses the block length (one per procedure, from every model's curves and the
+    measured COF summaries), with the former per-model rule (``own curves``) and with the
+    moving-block bootstrap at each fixed block length asked for."""
     seed, synth_args, n_boot, fixed = task
     import numpy as np
 
     from modelgen.data import synthesize
     from modelgen.uq import bootstrap
-    from modelgen.uq.study import StudyOptions, run_study
+    from modelgen.uq.study import StudyOptions, procedure_series, run_study
 
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=f"modelgen-calib-{seed}-") as tmp:
         path = Path(tmp) / f"procedure-{seed}.parquet"
         synthesize(path, seed=seed, **synth_args)
-        result = run_study(path, options=StudyOptions(n_boot=n_boot, seed=0))
+        result = run_study(path, options=StudyOptions(n_boot=n_boot, seed=0, extremes_check=False,
+                                                      identification_draws=0, sweeps=False))
     out = {"seed": seed, "models": {}}
+    series = procedure_series(result.models)
     for name, ms in result.models.items():
         curves = {"nominal": ms.nominal, "min": ms.upper, "max": ms.lower}
         row = {"label": ms.label, "p_stable": ms.summary["p_stable"]["nominal"],
                "n": int(np.isfinite(ms.nominal).sum()), "methods": {}}
-        for method in METHODS:
-            b = bootstrap.bootstrap_p_stable(curves, n_boot=n_boot, seed=0, method=method)
+        for method in METHODS + ("moving-block (own curves)",):
+            if method.endswith("(own curves)"):
+                b = bootstrap.bootstrap_p_stable(curves, n_boot=n_boot, seed=0, method="moving-block")
+                source = "own curves"
+            else:
+                length, source = bootstrap.procedure_block_length(method, series)
+                b = bootstrap.bootstrap_p_stable(curves, n_boot=n_boot, seed=0, method=method, block_length=length)
             meta = b["_meta"]
-            row["methods"][method] = {"std": b["nominal"]["std"], "block_length": meta["block_length"]}
+            row["methods"][method] = {"std": b["nominal"]["std"], "block_length": meta["block_length"],
+                                      "block_length_from": source}
             row["lag1"] = meta["lag1_autocorrelation"]["nominal"]
             row["lag1_indicator"] = meta["lag1_autocorrelation_indicator"]["nominal"]
         row["fixed"] = {str(b): bootstrap.bootstrap_p_stable(curves, n_boot=n_boot, seed=0, block_length=b)
@@ -127,13 +141,15 @@ def summarise(results: list[dict]) -> dict:
                  "lag1_mean": float(np.mean([row["lag1"] for row in rows])),
                  "lag1_indicator_mean": float(np.mean([row["lag1_indicator"] for row in rows])),
                  "methods": {}}
-        for method in METHODS:
+        for method in rows[0]["methods"]:
             se = np.array([row["methods"][method]["std"] for row in rows])
             bl = np.array([row["methods"][method]["block_length"] for row in rows])
             ratio = sd / float(se.mean())
+            sources = [row["methods"][method]["block_length_from"] for row in rows]
             entry["methods"][method] = {
                 "mean_se": float(se.mean()), "ratio": ratio,
                 "block_length": {"median": float(np.median(bl)), "min": float(bl.min()), "max": float(bl.max())},
+                "block_length_from": max(set(sources), key=sources.count) if sources else "",
                 "accepted": bool(ACCEPT[0] <= ratio <= ACCEPT[1])}
         entry["fixed_block_ratio"] = {b: sd / float(np.mean([row["fixed"][b] for row in rows]))
                                       for b in rows[0]["fixed"]}
@@ -150,6 +166,9 @@ def main() -> int:
     parser.add_argument("--applications", type=int, default=None, help="applications per procedure (changes the "
                         "correlation structure; default: the generator's)")
     parser.add_argument("--duration", type=float, default=None, help="seconds per application (default: generator's)")
+    parser.add_argument("--model-error", choices=("on", "off"), default="on",
+                        help="the generator's model-error process (patch memory and cycles); off: a diagnosis of "
+                             "what the memory does to the spread (default on, the default procedure)")
     parser.add_argument("--fixed-blocks", default="", metavar="B,B,...",
                         help="also the ratio of the moving-block bootstrap at these fixed block lengths")
     parser.add_argument("--json", type=Path, default=None, help="also write the numbers to this file")
@@ -161,6 +180,8 @@ def main() -> int:
         synth_args["n_applications"] = args.applications
     if args.duration is not None:
         synth_args["duration"] = args.duration
+    if args.model_error == "off":
+        synth_args["model_error"] = False
     from modelgen.data import synth
 
     t0 = time.perf_counter()
@@ -179,12 +200,13 @@ def main() -> int:
         print(f"\n{e['label']} ({name}): P(stable) mean {100 * e['p_mean']:.1f} %, spread (sd) "
               f"{100 * e['spread']:.2f} ± {100 * e['spread_se']:.2f} pp over {e['k']} procedures; "
               f"lag-1 autocorrelation of max Re {e['lag1_mean']:.2f} (indicator {e['lag1_indicator_mean']:.2f})")
-        print(f"  {'method':<14}{'mean SE (pp)':>13}{'ratio':>8}   {'block length median [min, max]':<32}verdict")
+        print(f"  {'method':<27}{'mean SE (pp)':>13}{'ratio':>8}   {'block length median [min, max]':<32}"
+              f"{'verdict':<10}set by (most often)")
         for method, m in e["methods"].items():
             bl = m["block_length"]
             blocks = f"{bl['median']:.0f} [{bl['min']:.0f}, {bl['max']:.0f}]"
-            print(f"  {method:<14}{100 * m['mean_se']:>13.2f}{m['ratio']:>8.2f}   {blocks:<32}"
-                  f"{'accepted' if m['accepted'] else 'outside'}")
+            print(f"  {method:<27}{100 * m['mean_se']:>13.2f}{m['ratio']:>8.2f}   {blocks:<32}"
+                  f"{'accepted' if m['accepted'] else 'outside':<10}{m['block_length_from'] or '-'}")
         if e["fixed_block_ratio"]:
             print("  moving block, fixed length: "
                   + ", ".join(f"b = {b}: {r:.2f}" for b, r in e["fixed_block_ratio"].items()))

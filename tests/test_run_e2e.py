@@ -102,7 +102,8 @@ def test_report_contains_every_figure(baseline):
     out, summary, _ = baseline
     html = (out / "report.html").read_text()
     pngs = [n for n in summary["outputs"] if n.endswith(".png")]
-    assert len(pngs) == 10
+    assert len(pngs) == 12        # with the time-scale sweep and the reference sensitivity of the Ostermeyer law
+    assert {"time_scale_hoffmann_ostermeyer.png", "reference_sensitivity_hoffmann_ostermeyer.png"} <= set(pngs)
     for name in pngs:
         assert (out / name).stat().st_size > 5000
         assert f'<figure id="{name}">' in html
@@ -165,3 +166,73 @@ def test_table_max_re_matches_the_evaluator(baseline):
     # P(stable) nominal of the summary is the fraction of negative nominal max Re in the table
     assert summary["results"]["hoffmann_ostermeyer"]["p_stable"]["nominal"] == pytest.approx(
         np.mean([float(r["max_re_nominal"]) < 0 for r in ost]))
+
+
+def test_decomposition_adds_up_and_the_headline_says_which_part_is_which(baseline):
+    _, summary, text = baseline
+    d = summary["comparison"]["decomposition"]
+    assert d["available"] and d["models"] == ["hoffmann_coulomb", "hoffmann_ostermeyer"]
+    assert d["mu_definition"] + d["friction_dynamics"] == pytest.approx(d["total"], abs=1e-9)
+    # per application on the common set: Coulomb at its mean COF, Coulomb at mu_0, the dynamic law
+    rows = {(r["model"], r["application"]): r for r in csv.DictReader(text.splitlines())}
+    apps = sorted({a for (m, a), r in rows.items() if r["status"] == "ok"
+                   and all(rows[(k, a)]["status"] == "ok" for k in d["models"])}, key=int)
+    assert len(apps) == d["n_common"]
+    own = np.array([float(rows[("hoffmann_coulomb", a)]["max_re_nominal"]) < 0 for a in apps])
+    frozen = np.array([float(rows[("hoffmann_ostermeyer", a)]["max_re_frozen"]) < 0 for a in apps])
+    rich = np.array([float(rows[("hoffmann_ostermeyer", a)]["max_re_nominal"]) < 0 for a in apps])
+    assert d["mu_definition"] == pytest.approx(100 * (frozen.mean() - own.mean()), abs=1e-9)
+    assert d["friction_dynamics"] == pytest.approx(100 * (rich.mean() - frozen.mean()), abs=1e-9)
+    # Coulomb at the law's mu_0 is the table's max_re_frozen
+    import modelgen
+
+    ev = modelgen.load_model("hoffmann_coulomb").evaluator("auto")
+    mu0 = np.array([float(rows[("hoffmann_ostermeyer", a)]["mu0"]) for a in apps])
+    np.testing.assert_allclose(ev.max_real({"mu": mu0}),
+                               [float(rows[("hoffmann_ostermeyer", a)]["max_re_frozen"]) for a in apps], rtol=1e-12)
+    assert "definition of μ" in summary["headline"] and "friction dynamics" in summary["headline"]
+    assert f"{d['mu_definition']:+.1f} from the definition of μ" in summary["headline"]
+    assert "definition of μ" in summary["comparison"]["sentence"]
+
+
+def test_sweeps_identification_and_extremes_are_reported(baseline):
+    out, summary, text = baseline
+    res = summary["results"]["hoffmann_ostermeyer"]
+    sweep = res["time_scale_sweep"]
+    assert summary["time_scale_sweep"]["model"] == "hoffmann_ostermeyer"
+    assert sweep["factors"][0] == 1e-3 and sweep["factors"][-1] == 1e3 and 1.0 in sweep["factors"]
+    # f = 1 is the study itself; slow friction tends to the frozen limit (constant mu_0)
+    assert sweep["p_stable"][sweep["factors"].index(1.0)] == res["p_stable"]["nominal"]
+    assert sweep["frozen_limit"]["p_stable"] == pytest.approx(
+        summary["comparison"]["decomposition"]["p_stable"]["plain_at_mu0"], abs=0.05)
+    assert abs(sweep["p_stable"][0] - sweep["frozen_limit"]["p_stable"]) <= 1.0 / res["n_applications"] + 1e-12
+    assert sweep["exponents"] == {"alpha": -1.0, "delta": -1.0}
+    assert summary["results"]["hoffmann_coulomb"]["time_scale_sweep"]["available"] is False
+    ref = res["reference_sensitivity"]
+    assert ref["available"] and ref["q_median"] == pytest.approx(summary["scaling"]["p_ref_tribometer_w"])
+    k = ref["q_ref"].index(ref["q_median"])
+    assert ref["p_stable"][k] == pytest.approx(res["p_stable"]["nominal"])
+    assert ref["choices"]["median"]["p_stable"] == res["p_stable"]["nominal"]
+    assert summary["operating_point"]["choice"] == "median" and res["similarity"]["choice"] == "median"
+    ident = res["identification"]
+    assert ident["available"] and ident["n_applications"] >= 30
+    assert ident["p_stable"]["lo"] <= res["p_stable"]["nominal"] <= ident["p_stable"]["hi"]
+    comb = ident["combined_with_band"]
+    assert comb["lower"][0] <= min(ident["p_stable"]["lo"], res["p_stable"]["min"])
+    assert comb["upper"][0] >= max(ident["p_stable"]["hi"], res["p_stable"]["max"])
+    assert summary["results"]["hoffmann_coulomb"]["identification"]["available"] is False
+    for r in summary["results"].values():
+        ex = r["fuzzy"]["extremes_check"]
+        assert ex["run"] and len(ex["moved"]) == len(r["fuzzy"]["alpha"])
+        # the check never makes an extreme worse: its cuts contain the grid's
+        assert all(a <= b + 1e-12 for a, b in zip(ex["lower"], r["fuzzy"]["lower"]))
+        assert all(a >= b - 1e-12 for a, b in zip(ex["upper"], r["fuzzy"]["upper"]))
+    rows = [r for r in csv.DictReader(text.splitlines()) if r["model"] == "hoffmann_ostermeyer" and r["status"] == "ok"]
+    lo = np.array([float(r["max_re_id_lo"]) for r in rows])
+    hi = np.array([float(r["max_re_id_hi"]) for r in rows])
+    nominal = np.array([float(r["max_re_nominal"]) for r in rows])
+    assert np.all(lo < hi) and np.mean((lo <= nominal) & (nominal <= hi)) > 0.9
+    np.testing.assert_allclose([float(r["scale_factor"]) for r in rows], summary["scaling"]["s"], rtol=1e-12)
+    html = (out / "report.html").read_text()
+    assert "Operating point and similarity" in html and "which part of the difference is which" in html
+    assert "load–speed" in html and "at one operating point" in html.replace("<strong>", "").replace("</strong>", "")

@@ -24,6 +24,12 @@ SEED = click.IntRange(0, 2**63 - 1)
 BOOTSTRAP = click.IntRange(1, 100_000)
 #: Monte Carlo parameter sets per model (10^7 take about 15 s per model on one core)
 MONTE_CARLO = click.IntRange(0, 10_000_000)
+#: applications per bootstrap block when given (default: chosen from the data); a block longer
+#: than the procedure is cut to its length
+BLOCK_LENGTH = click.FloatRange(1.0, 1_000_000.0)
+#: draws per application propagating the identification covariance to max Re (0 = off); the
+#: draws of one model are evaluated in one batch, n_applications x draws parameter sets
+IDENTIFICATION_DRAWS = click.IntRange(0, 10_000)
 #: distinct fuzzy alpha-levels: a 2-D band is searched on (2 L - 1)^2 grid points per application
 MAX_ALPHAS = 11
 #: waiting for a Dask scheduler to answer, s

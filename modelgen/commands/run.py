@@ -34,6 +34,19 @@ from .reading import read_options, reader_options
               help="Bootstrap resamples.")
 @click.option("--bootstrap-method", type=click.Choice(["moving-block", "stationary", "iid"]), default="moving-block",
               show_default=True, help="Resampling of the applications in procedure order (block length from the data).")
+@click.option("--block-length", "block_length", type=opt.BLOCK_LENGTH, default=None,
+              help="Applications per bootstrap block (moving block: rounded; stationary: the mean). Default: from "
+                   "the data, the longest Politis-White length over the procedure's series.")
+@click.option("--operating-point", "operating_point", type=click.Choice(["median", "per-application", "model"]),
+              default="median", show_default=True,
+              help="Where each application's law is evaluated: mapped from the procedure's median load-speed level "
+                   "(median), from its own (per-application), or used as identified (model: s = 1).")
+@click.option("--extremes-check/--no-extremes-check", "extremes_check", default=True, show_default=True,
+              help="Confirm or improve the alpha-cut extremes of the grid by a local optimisation.")
+@click.option("--identification-draws", "identification_draws", type=opt.IDENTIFICATION_DRAWS, default=200,
+              show_default=True, help="Draws per application propagating the parameter covariance to max Re (0 = off).")
+@click.option("--sweeps/--no-sweeps", "sweeps", default=True, show_default=True,
+              help="P(stable) over a range of reference load-speed levels and of friction time scales.")
 @click.option("--backend", type=click.Choice(["auto", "c", "numpy", "reference"]), default="auto",
               show_default=True, help="Evaluator of the eigenvalues.")
 @click.option("--refine", is_flag=True,
@@ -44,7 +57,8 @@ from .reading import read_options, reader_options
 @reader_options
 @click.option("--quiet", is_flag=True, help="No progress output.")
 def command(data, columns, models, out_dir, seed, workers, scheduler, scheduler_timeout, mc, alphas, n_boot,
-            bootstrap_method, backend, refine, fit_strategy, contact, max_gap, force_offset, quiet):
+            bootstrap_method, block_length, operating_point, extremes_check, identification_draws, sweeps, backend,
+            refine, fit_strategy, contact, max_gap, force_offset, quiet):
     """Probability of stability of the brake model per friction model, as a fuzzy number.
 
     Identifies each friction law per application, propagates the aleatory spread (empirical
@@ -55,7 +69,9 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, scheduler_
     from ..data import parse_column_mapping
     from ..report.equations import model_equations
     from ..report.write import is_output_file, summary_json, write_outputs
+    from .. import registry
     from ..uq.executor import make_executor
+    from ..uq.operating import check_declarations
     from ..uq.progress import Stages
     from ..uq.study import StudyOptions, run_study
 
@@ -65,20 +81,21 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, scheduler_
     address = opt.scheduler_address(scheduler)
     column_map = parse_column_mapping(columns) or None
     reading = read_options(contact, max_gap, force_offset)
-    opt.load_models(names)
+    loaded = opt.load_models(names)
+    check_declarations([registry.model(given) for given in loaded.values()], operating_point)
     fit_options = {"refine": True} if refine else {}
     if fit_strategy != "auto":
         fit_options["strategy"] = fit_strategy
     options = StudyOptions(models=names, alphas=alpha_levels, seed=seed, n_boot=n_boot,
                            bootstrap_method=bootstrap_method, mc=mc, backend=backend,
-                           fit_options=fit_options or None, read_options=reading)
+                           fit_options=fit_options or None, read_options=reading,
+                           block_length=block_length, operating_point=operating_point, extremes_check=extremes_check,
+                           identification_draws=identification_draws, sweeps=sweeps)
     stages = Stages(quiet=quiet)
     with StagedFolder(out_dir, replaceable=is_output_file) as staging:
         with make_executor(workers=workers, scheduler=address, timeout=scheduler_timeout) as executor:
             result = run_study(data, column_map, options, executor, stages)
         with stages.stage("report"):
-            from .. import registry
-
             equations = {n: model_equations(registry.model(n)) for n in result.models}
             result.summary["provenance"]["timings"] = stages.timings
             write_outputs(result, staging.path, equations)

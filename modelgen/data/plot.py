@@ -1,5 +1,5 @@
 """Overview plot of a whole procedure, as the paper's Fig. 6: COF and temperature over
-sample number, plus the friction-power schedule |F_n v|.
+sample number, plus the load-speed product |F_n v| (not the friction power mu F_n v).
 
 The samples are streamed and reduced to a min/max envelope of about ``bins`` bins, so
 the plot costs the same for 2.3 million or 23 million samples.
@@ -56,7 +56,7 @@ def plot_procedure(procedure, out, bins: int = 4000) -> Path:
     """Write the overview PNG of ``procedure`` (a :class:`~modelgen.data.read.Procedure`).
 
     Three stacked panels over the global sample number: (a) COF, (b) temperature in °C,
-    (c) friction power |F_n v| in W; min/max envelope per bin with the bin mean as a
+    (c) load-speed product |F_n v| in W; min/max envelope per bin with the bin mean as a
     line; every row of the file (as measured); failed applications shaded orange, the
     samples trimmed outside the loaded phases grey. Returns the output path.
     """

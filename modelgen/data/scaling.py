@@ -189,5 +189,5 @@ def reference_power(procedure_or_truth) -> float:
         values = obj
     values = np.asarray(values, dtype=float)
     if not np.isfinite(values).any():
-        raise UserError("no reference power: no application has a finite mean friction power |F_n v|")
+        raise UserError("no reference power: no application has a finite mean load-speed product |F_n v|")
     return reference_value(values)

@@ -216,3 +216,71 @@ def fuzzy_membership(fuzzy: dict[str, dict]) -> bytes:
     ax.set_title("P(stable) as a fuzzy number")
     ax.legend(fontsize=8, loc="upper left")
     return _png(fig)
+
+
+def time_scale_sweep(title: str, sweep: dict) -> bytes:
+    """P(stable) (left) and max Re (right, median and 5-95 % band over applications) against
+    the factor ``f`` of the friction law's rates relative to the mechanics (log axis).
+
+    ``sweep``: ``results.MODEL.time_scale_sweep`` ("factors", "p_stable", "max_real" with
+    "median"/"q05"/"q95" lists, 1/s; "frozen_limit" or None: the constant coefficient at mu_0).
+    """
+    fig = _figure(9.0, 3.8)
+    ax_p, ax_r = fig.subplots(1, 2)
+    f = np.asarray(sweep["factors"], dtype=np.float64)
+    p = np.asarray([np.nan if v is None else v for v in sweep["p_stable"]], dtype=np.float64)
+    mr = {k: np.asarray([np.nan if v is None else v for v in sweep["max_real"][k]], dtype=np.float64)
+          for k in ("median", "q05", "q95")}
+    ax_p.semilogx(f, p, marker="o", color=_COLORS["nominal"], lw=1.8, label="dynamic law")
+    ax_r.fill_between(f, mr["q05"], mr["q95"], color=_COLORS["min"], alpha=0.25, label="5-95 % of applications")
+    ax_r.semilogx(f, mr["median"], marker="o", color=_COLORS["nominal"], lw=1.8, label="median")
+    frozen = sweep.get("frozen_limit")
+    mode = (frozen or {}).get("mode_frequency_hz")
+    if mode:
+        # where a brake squealing at 1 kHz would sit with the same law: f = mode frequency / 1 kHz
+        ax_p.annotate(f"1 kHz squeal mode: f ≈ {mode / 1000.0:.1e}", xy=(0.02, 0.93), xycoords="axes fraction",
+                      fontsize=7, color="0.3")
+    if frozen:
+        ax_p.axhline(frozen["p_stable"], color=_COLORS["max"], ls="--", lw=1.2,
+                     label=f"frozen friction (constant μ₀): {frozen['p_stable']:.3f}")
+        fm = frozen["max_real"]
+        if fm.get("median") is not None:
+            ax_r.axhline(fm["median"], color=_COLORS["max"], ls="--", lw=1.2, label="frozen friction, median")
+    for ax in (ax_p, ax_r):
+        ax.axvline(1.0, color="k", lw=0.8, ls=":")
+        ax.set_xlabel("friction-law rates × f (relative to the mechanics)")
+        ax.legend(fontsize=7, loc="best")
+    ax_r.axhline(0.0, color="k", lw=0.6)
+    ax_p.set_ylabel("P(stable)")
+    ax_r.set_ylabel("max Re(\u03bb)  [1/s]")
+    ax_p.set_title("(a) P(stable); f = 1: the study")
+    ax_r.set_title("(b) max Re over applications")
+    fig.suptitle(title)
+    return _png(fig)
+
+
+def reference_sensitivity(title: str, sweep: dict) -> bytes:
+    """P(stable) against the reference value q_ref of the similarity (log axis), the median
+    choice marked and the other operating-point choices as horizontal lines.
+
+    ``sweep``: ``results.MODEL.reference_sensitivity`` ("q_ref", "p_stable", "q_median",
+    "quantity", "choices": {choice: {"p_stable"}}).
+    """
+    fig = _figure(7.0, 4.0)
+    ax = fig.add_subplot()
+    q = np.asarray(sweep["q_ref"], dtype=np.float64)
+    p = np.asarray([np.nan if v is None else v for v in sweep["p_stable"]], dtype=np.float64)
+    ax.semilogx(q, p, marker="o", color=_COLORS["nominal"], lw=1.8, label="one reference value for all applications")
+    median = sweep["q_median"]
+    k = int(np.argmin(np.abs(q - median)))
+    ax.plot([q[k]], [p[k]], marker="s", ms=9, color=_COLORS["max"], ls="none", label="median (default)")
+    styles = {"per-application": ":", "model": "-."}
+    for choice, style in styles.items():
+        value = sweep.get("choices", {}).get(choice, {}).get("p_stable")
+        if value is not None:
+            ax.axhline(value, color="k", ls=style, lw=1.0, label=f"{choice}: {value:.3f}")
+    ax.set_xlabel(f"reference value q_ref of {sweep.get('quantity') or 'the matched quantity'} (tribometer units)")
+    ax.set_ylabel("P(stable)")
+    ax.set_title(title)
+    ax.legend(fontsize=8, loc="best")
+    return _png(fig)

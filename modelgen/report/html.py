@@ -16,12 +16,15 @@ from ..paths import templates_dir
 
 @dataclass(frozen=True)
 class FigureItem:
-    """One figure of the report: file name (``name.png``), title, caption, PNG bytes."""
+    """One figure of the report: file name (``name.png``), title, caption, PNG bytes and the
+    report section it belongs to (``"figures"``: the figures section; ``"similarity"``: the
+    section on the operating point and the similarity)."""
 
     name: str
     title: str
     caption: str
     png: bytes
+    section: str = "figures"
 
     @property
     def data_uri(self) -> str:

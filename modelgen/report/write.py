@@ -24,7 +24,8 @@ _BASE_COLUMNS = ["model", "application", "status", "strategy", "reason", "mu_mea
 _TAIL_COLUMNS = ["max_re_nominal", "max_re_min", "max_re_max", "stable_nominal"]
 #: names of the files a study writes (figures per model carry the model name)
 OUTPUT_PATTERNS = ("summary.json", "applications.csv", "report.html", "mean_cof_histogram.png", "cdf_*.png",
-                   "parameters_*.png", "bias_*.png", "comparison_*.png", "fuzzy_p_stable.png", ".*.tmp")
+                   "parameters_*.png", "bias_*.png", "comparison_*.png", "fuzzy_p_stable.png",
+                   "time_scale_*.png", "reference_sensitivity_*.png", ".*.tmp")
 
 
 def is_output_file(path: Path) -> bool:
@@ -70,6 +71,17 @@ def _fmt(v) -> str:
     return str(v)
 
 
+def _extra_columns(result) -> list[str]:
+    """Columns the study's add-on analyses give per application (``ModelStudy.columns``):
+    ``scale_factor`` (tribometer -> model), ``mu0`` and ``max_re_frozen`` (the law's steady
+    coefficient and the constant law there), ``max_re_id_*`` and ``stable_id_share`` (the
+    identification uncertainty of max Re), in the order first seen."""
+    cols: list[str] = []
+    for ms in result.models.values():
+        cols += [c for c in getattr(ms, "columns", {}) if c not in cols]
+    return cols
+
+
 def _columns(result) -> tuple[list[str], list[str]]:
     """Band columns and parameter columns (with ``<name>_model`` for rescaled laws)."""
     param_cols: list[str] = []
@@ -97,6 +109,8 @@ def _row(ms, i: int, rec) -> dict:
     nominal = ms.nominal[i]
     row["max_re_nominal"], row["max_re_min"], row["max_re_max"] = nominal, ms.lower[i], ms.upper[i]
     row["stable_nominal"] = bool(nominal < 0) if np.isfinite(nominal) else None
+    for name, values in getattr(ms, "columns", {}).items():
+        row[name] = values[i]
     return row
 
 
@@ -113,7 +127,7 @@ def application_rows(result) -> tuple[list[str], list[dict]]:
     reader = getattr(result, "reader", {})
     rows = [{**_row(ms, i, rec), **reader.get(rec.application, {})}
             for ms in result.models.values() for i, rec in enumerate(ms.records)]
-    return _BASE_COLUMNS + band_cols + param_cols + _TAIL_COLUMNS + list(READER_COLUMNS), rows
+    return _BASE_COLUMNS + band_cols + param_cols + _TAIL_COLUMNS + _extra_columns(result) + list(READER_COLUMNS), rows
 
 
 def applications_csv(result) -> str:
@@ -178,6 +192,7 @@ def build_figures(result) -> list[FigureItem]:
             "Nominal and bounding CDFs of each model in one plot: the gap between a model's dashed curves "
             "at max Re = 0 is its model-error interval of P(stable).",
             F.band_comparison({ms.label: (ms.nominal, ms.lower, ms.upper) for ms in models.values()})))
+    items += _similarity_figures(models)
     fz = {}
     for ms in models.values():
         s = ms.summary
@@ -189,6 +204,34 @@ def build_figures(result) -> list[FigureItem]:
         "Membership function of P(stable) from the α-cuts of the model-error bands (transformation-method "
         "grid over each band); bars: bootstrap confidence interval of the nominal value from the finite "
         "number of applications.", F.fuzzy_membership(fz)))
+    return items
+
+
+def _similarity_figures(models: dict) -> list[FigureItem]:
+    """The time-scale sweep and the reference-value sensitivity of every model that has them."""
+    items = []
+    for name, ms in models.items():
+        sweep = ms.summary.get("time_scale_sweep") or {}
+        if sweep.get("available"):
+            frozen = sweep.get("frozen_limit")
+            items.append(FigureItem(
+                f"time_scale_{name}.png", f"{ms.label}: friction time scale against the mechanics",
+                "The friction law's rates multiplied by f relative to the brake model's mechanics (f = 1: the law "
+                "as identified on the tribometer, the study's result). Small f: the friction state cannot follow "
+                "the vibration"
+                + (f" and the result tends to the frozen-friction limit (dashed: a constant coefficient at the law's "
+                   f"steady state μ₀, P(stable) = {frozen['p_stable']:.3f})" if frozen else "")
+                + "; large f: the coefficient follows its steady-state characteristic at once.",
+                F.time_scale_sweep(f"{ms.label} law: rates × f", sweep), section="similarity"))
+        ref = ms.summary.get("reference_sensitivity") or {}
+        if ref.get("available"):
+            items.append(FigureItem(
+                f"reference_sensitivity_{name}.png", f"{ms.label}: P(stable) against the similarity's reference value",
+                f"Every application's law mapped with one factor s = q_model / q_ref for a range of q_ref "
+                f"({ref.get('quantity')}, tribometer units, over the applications' own range); the square marks the "
+                "median (the default), the lines the other operating-point choices.",
+                F.reference_sensitivity(f"{ms.label} law: reference value of the similarity", ref),
+                section="similarity"))
     return items
 
 

@@ -3,11 +3,12 @@
 A law file's ``[similarity]`` (see ``docs/model-files.md``) says how every parameter and
 state transforms under two changes of scale:
 
-* **quantity**: the matched law-level quantity ``q`` (e.g. the friction power
-  ``abs(F_n*v_r)``) grows by a factor ``s`` between tribometer and model; the model value
-  of a parameter is ``p * s**e`` (``e`` its ``quantity`` exponent), a state ``z`` becomes
-  ``z * s**e``. The law is similar when, for every split of ``s`` over the inputs of ``q``,
-  the coefficient is unchanged and every rate scales like its state.
+* **quantity**: the matched law-level quantity ``q`` (e.g. the load-speed product
+  ``abs(F_n*v_r)``, not the friction power ``mu*F_n*v_r``) grows by a factor ``s``
+  between tribometer and model; the model value of a parameter is ``p * s**e`` (``e``
+  its ``quantity`` exponent), a state ``z`` becomes ``z * s**e``. The law is similar
+  when, for every split of ``s`` over the inputs of ``q``, the coefficient is unchanged
+  and every rate scales like its state.
 * **time**: the law's rates become ``f`` times faster, the inputs held fixed. A parameter
   (and state) of dimension ``seconds**e`` maps to ``p * f**(-e)``; the coefficient must be
   unchanged and the rate of a state ``z`` must become ``f * f**(-e_z)`` times its value.

@@ -164,6 +164,38 @@ def block_length_for(method: str, series: list) -> float:
     return float(max(b.stationary for b in lengths))
 
 
+def procedure_block_length(method: str, series: dict) -> tuple[float, str]:
+    """One block length for every curve of a procedure, and the name of the series that set it.
+
+    ``series``: name -> 1-D values in procedure order (NaN entries are dropped, their
+    neighbours become adjacent). The study passes every model's max Re and stability
+    indicators of its three curves and the measured per-application summaries of the
+    coefficient of friction (mean, min, max of the smoothed COF): the dependence between
+    applications (the pad's state, the carried-over temperature, the schedule) belongs to
+    the procedure, not to the law it is read with, and the measured summaries carry it
+    without the scatter that each application's identification adds to max Re. A block
+    too short for one of the series would understate its interval; a longer one only adds
+    some variance to the variance estimate (:func:`block_length_for`). Returns ``(length,
+    name)``: an integer >= 1 for the moving block, the mean length for the stationary
+    bootstrap, ``(1.0, "")`` for iid.
+    """
+    if method == "iid":
+        return 1.0, ""
+    best, name = 1.0, ""
+    for key, values in series.items():
+        x = np.asarray(values, dtype=np.float64).ravel()
+        x = x[np.isfinite(x)]
+        if x.size < 4:
+            continue
+        b = optimal_block_length(x)
+        length = b.moving_block if method == "moving-block" else b.stationary
+        if length > best:
+            best, name = length, key
+    if method == "moving-block":
+        best = float(max(1, round(best)))
+    return float(best), name
+
+
 def resample_indices(rng: np.random.Generator, n: int, n_boot: int, method: str,
                      block_length: float = 1.0) -> np.ndarray:
     """Bootstrap index sets (n_boot, n) into a sequence of length ``n`` for ``method``."""

@@ -32,6 +32,7 @@ from . import bootstrap, cdf, fuzzy
 from .executor import Executor, chunks
 from .progress import Stages
 from .. import registry
+from .addons import run_addons
 from .tasks import AppRecord, failed_chunk, fit_chunk, law_of, mc_chunk, prepared_law
 
 DEFAULT_MODELS = ("hoffmann_coulomb", "hoffmann_ostermeyer")
@@ -43,10 +44,16 @@ class StudyOptions:
     """Settings of one study. ``alphas``: fuzzy levels (0 and 1 always added);
     ``n_boot``: bootstrap resamples; ``mc``: Monte Carlo samples per model (0 = off);
     ``bootstrap_method``: resampling of the applications (:data:`.bootstrap.METHODS`);
+    ``block_length``: applications per block (None: from the data, one per procedure);
     ``chunk_size``: applications per executor task; ``backend``: evaluator backend;
     ``example_application``: application shown in the bias figures (None = first usable);
     ``read_options``: how the reader prepares each application (a
-    :class:`~modelgen.data.options.ReadOptions`, a mapping of its fields, or None)."""
+    :class:`~modelgen.data.options.ReadOptions`, a mapping of its fields, or None);
+    ``operating_point``: where each law is evaluated (:data:`.operating.CHOICES`);
+    ``extremes_check``: the global check of the alpha-cut extremes (:mod:`.checks`);
+    ``identification_draws``: draws per application propagating the parameter covariance
+    to max Re (0 = off); ``sweeps``: the reference-value and time-scale sweeps
+    (:mod:`.operating`)."""
 
     models: tuple[str, ...] = DEFAULT_MODELS
     alphas: tuple[float, ...] = fuzzy.DEFAULT_ALPHAS
@@ -60,6 +67,11 @@ class StudyOptions:
     example_application: int | None = None
     fit_options: dict | None = None
     read_options: object = None
+    operating_point: str = "median"
+    block_length: float | None = None
+    extremes_check: bool = True
+    identification_draws: int = 200
+    sweeps: bool = True
 
 
 @dataclass
@@ -88,6 +100,9 @@ class ModelStudy:
     bands: tuple = ()                 # the law's band outputs, in order
     law_states: int | None = None     # number of friction-law states
     output_units: dict = field(default_factory=dict)  # band output -> unit
+    scale: np.ndarray | None = None   # (n,) tribometer -> model scale factor per application
+    columns: dict = field(default_factory=dict)       # extra applications.csv column -> (n,)
+    figures: dict = field(default_factory=dict)       # add-on figure data by kind (report)
 
     def band_names(self) -> tuple:
         if self.bands:
@@ -140,22 +155,25 @@ def _validity_reasons(model_name: str, backend: str, params: dict) -> np.ndarray
     return np.asarray(reason, dtype=object)
 
 
-def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s: float | None) -> ModelStudy:
+def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s) -> ModelStudy:
     """Max Re on every band grid point of every usable application (one batched evaluator
     call), the nominal and bounding curves; an application whose fitted law has no valid
-    equilibrium is marked failed with the evaluator's reason."""
+    equilibrium is marked failed with the evaluator's reason. ``s``: the scale factor,
+    None (law without inputs), a number or one per application (n,)."""
     model = registry.model(name)
     law = law_of(model)
     names = tuple(str(p) for p in law.params)
     grid = fuzzy.Grid(len(law.bands), opts.alphas)
     n, P = len(records), len(grid)
+    scale = np.broadcast_to(np.asarray(1.0 if s is None else s, dtype=np.float64), (n,)).copy()
+    _mark_without_scale(records, scale)
     ok = np.array([r.status == "ok" for r in records], dtype=bool)
     idx = np.flatnonzero(ok)
     raw = np.full((n, P, len(names)), np.nan)
     for i in idx:
         raw[i] = records[i].grid_params
     flat = {k: raw[idx].reshape(-1, len(names))[:, j] for j, k in enumerate(names)}
-    model_flat = _model_units(name, flat, s)
+    model_flat = _model_units(name, flat, np.repeat(scale[idx], P))
     values = np.full((n, P), np.nan)
     if idx.size:
         values[idx] = _max_real(name, opts.backend, model_flat).reshape(idx.size, P)
@@ -163,7 +181,7 @@ def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s: float |
     invalid = ok & ~np.isfinite(nominal)
     if invalid.any():
         peak_params = {k: raw[invalid][:, grid.peak, j] for j, k in enumerate(names)}
-        peak_model = _model_units(name, peak_params, s)
+        peak_model = _model_units(name, peak_params, scale[invalid])
         reasons = _validity_reasons(name, opts.backend, peak_model)
         for i, why in zip(np.flatnonzero(invalid), reasons):
             records[i].status = "failed"
@@ -184,12 +202,23 @@ def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s: float |
     units = {k: model.parameter_info[k].unit for k in names if k in model.parameter_info}
     return ModelStudy(name, label_of(model), law.name, names, units, records, grid, values,
                       nominal, lower, upper, params_model, bands=tuple(law.bands), law_states=len(law.states),
-                      output_units={k: law.units.get(k, "") for k in law.bands})
+                      output_units={k: law.units.get(k, "") for k in law.bands}, scale=scale)
 
 
-def _summarise(ms: ModelStudy, opts: StudyOptions) -> dict:
+def _mark_without_scale(records: list[AppRecord], scale: np.ndarray) -> None:
+    """An application without a finite positive scale factor (``--operating-point
+    per-application`` and a mean load-speed level that is not positive) cannot be mapped."""
+    for rec, value in zip(records, scale):
+        if rec.status == "ok" and not (np.isfinite(value) and value > 0):
+            rec.status = "failed"
+            rec.reason = "no scale factor: the application's mean matched quantity is not positive"
+
+
+def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | None = None) -> dict:
     """The summary.json entry of one model: P(stable) nominal/min/max, the fuzzy alpha-cuts
-    with the corner check, the bootstrap intervals, moments of max Re, band widths."""
+    with the corner check, the bootstrap intervals, moments of max Re, band widths.
+    ``block``: the procedure's block length and the series that set it
+    (:func:`procedure_block_length`); None chooses it from this model's curves alone."""
     valid = np.isfinite(ms.nominal)
     g = ms.grid
     lo, hi = g.envelope(ms.values[valid])
@@ -197,7 +226,8 @@ def _summarise(ms: ModelStudy, opts: StudyOptions) -> dict:
     interior = fuzzy.interior_more_extreme(g, ms.values[valid])
     boot = bootstrap.bootstrap_p_stable(
         {"nominal": ms.nominal, "min": ms.upper, "max": ms.lower},
-        n_boot=opts.n_boot, seed=opts.seed, level=opts.ci_level, method=opts.bootstrap_method)
+        n_boot=opts.n_boot, seed=opts.seed, level=opts.ci_level, method=opts.bootstrap_method,
+        block_length=None if block is None else block[0])
     meta = boot.pop("_meta")
     band = {}
     for output in ms.band_names():
@@ -235,12 +265,42 @@ def _summarise(ms: ModelStudy, opts: StudyOptions) -> dict:
         "bootstrap": {"level": meta["level"], "n_boot": meta["n_boot"], **boot,
                       "method": meta["method"], "block_length": meta["block_length"],
                       "lag1_autocorrelation": meta["lag1_autocorrelation"]["nominal"],
-                      "lag1_autocorrelation_indicator": meta["lag1_autocorrelation_indicator"]["nominal"]},
+                      "lag1_autocorrelation_indicator": meta["lag1_autocorrelation_indicator"]["nominal"],
+                      "block_length_from": (block[1] if block is not None else "this model's curves") or None},
         "max_real": {"nominal": cdf.moments(ms.nominal), "min": cdf.moments(ms.lower),
                      "max": cdf.moments(ms.upper)},
         "band": band,
         "monte_carlo": None,
     }
+
+
+def procedure_series(studies: dict) -> dict:
+    """Every per-application series of the procedure the block length is chosen from:
+    per model the max Re of its three curves and their stability indicators (usable
+    applications), and the measured COF summaries (mean, min, max of the smoothed
+    coefficient, the first model that has them), in procedure order."""
+    out = {}
+    for name, ms in studies.items():
+        valid = np.isfinite(ms.nominal) & np.isfinite(ms.lower) & np.isfinite(ms.upper)
+        for curve, x in (("nominal", ms.nominal), ("min", ms.upper), ("max", ms.lower)):
+            out[f"{name} max Re ({curve})"] = x[valid]
+            out[f"{name} stable ({curve})"] = (x[valid] < 0.0).astype(np.float64)
+    for key in ("mu_mean", "mu_min", "mu_max"):
+        values = np.full(len(next(iter(studies.values())).records), np.nan)
+        for ms in studies.values():
+            for i, rec in enumerate(ms.records):
+                v = rec.coulomb.get(key)
+                if not np.isfinite(values[i]) and v is not None and np.isfinite(v):
+                    values[i] = v
+        out[f"measured {key}"] = values
+    return out
+
+
+def procedure_block_length(studies: dict, opts: StudyOptions) -> tuple[float, str]:
+    """The block length of every model's bootstrap (one per procedure, :func:`.bootstrap.procedure_block_length`)."""
+    if opts.block_length is not None:
+        return float(opts.block_length), "--block-length"
+    return bootstrap.procedure_block_length(opts.bootstrap_method, procedure_series(studies))
 
 
 def _monte_carlo(ms: ModelStudy, opts: StudyOptions, executor: Executor, model_index: int, stages: Stages) -> dict:
@@ -281,7 +341,7 @@ def _versions() -> dict:
     return out
 
 
-def _comparison(summaries: dict) -> dict | None:
+def _comparison(summaries: dict, decomposition: dict | None = None) -> dict | None:
     plain = [k for k, s in summaries.items() if s["friction_law_states"] == 0]
     most = max(s["friction_law_states"] for s in summaries.values())
     rich = [k for k, s in summaries.items() if s["friction_law_states"] == most and most > 0]
@@ -296,29 +356,76 @@ def _comparison(summaries: dict) -> dict | None:
         f"Replacing the {a['label']} law by the {b['label']} law narrows the model-error interval of "
         f"P(stable) from {100 * wa:.1f} to {100 * wb:.2f} percentage points"
         + (f" (a factor {ratio:.1f})" if math.isfinite(ratio) else "")
-        + f"; the nominal value moves from {100 * a['p_stable']['nominal']:.1f} % to "
-        f"{100 * b['p_stable']['nominal']:.1f} %. With {b['n_applications']} applications the sampling "
-        f"uncertainty alone is {100 * ci['lo']:.1f} … {100 * ci['hi']:.1f} % "
-        f"({100 * b['bootstrap']['level']:.0f} % bootstrap interval)"
+        + f"; at the model's one operating point the nominal value moves from {100 * a['p_stable']['nominal']:.1f} % "
+        f"to {100 * b['p_stable']['nominal']:.1f} %."
+    )
+    parts = _decomposition_sentence(decomposition, a["label"], b["label"])
+    if parts:
+        sentence += " " + parts
+    sentence += (
+        f" With {b['n_applications']} applications the sampling uncertainty alone is {100 * ci['lo']:.1f} … "
+        f"{100 * ci['hi']:.1f} % ({100 * b['bootstrap']['level']:.0f} % {b['bootstrap']['method']} bootstrap "
+        "interval)"
         + (", wider than the model-error interval: more applications, not a better law, would sharpen "
            "this estimate further." if (ci["hi"] - ci["lo"]) > wb else ".")
     )
-    return {"models": [plain[0], rich[0]], "band_width": {plain[0]: wa, rich[0]: wb},
-            "ratio": ratio, "sentence": sentence}
+    out = {"models": [plain[0], rich[0]], "band_width": {plain[0]: wa, rich[0]: wb},
+           "ratio": ratio, "sentence": sentence}
+    if decomposition is not None:
+        out["decomposition"] = decomposition
+    return out
 
 
-def _headline(summaries: dict) -> str:
-    """One sentence for the reader: the result of the most detailed friction model."""
+def _decomposition_sentence(decomposition: dict | None, plain_label: str, rich_label: str) -> str:
+    from .decomposition import sentence
+
+    return sentence(decomposition, plain_label, rich_label) if decomposition else ""
+
+
+def _headline(summaries: dict, decomposition: dict | None = None) -> str:
+    """One sentence for the reader: the result of the most detailed friction model (and, when
+    a constant law is beside it, which part of the difference is the definition of mu)."""
     name = max(summaries, key=lambda k: summaries[k]["friction_law_states"])
     r = summaries[name]
     p, ci = r["p_stable"], r["bootstrap"]["nominal"]
-    return (f"With the {r['label']} friction law, {100 * p['nominal']:.1f} % of the procedure's "
+    text = (f"With the {r['label']} friction law, {100 * p['nominal']:.1f} % of the procedure's "
             f"{r['n_applications']} usable applications give a stable brake model "
             f"({100 * (1 - p['nominal']):.1f} % a self-excited, potentially squealing one) at the model's one "
-            f"operating point. The law's model error alone, all else fixed, spans {100 * p['min']:.1f} % to "
-            f"{100 * p['max']:.1f} %; the finite, serially correlated sequence of applications gives a "
-            f"{100 * r['bootstrap']['level']:.0f} % confidence interval of "
-            f"{100 * ci['lo']:.1f} … {100 * ci['hi']:.1f} % ({r['bootstrap']['method']} bootstrap).")
+            f"operating point.")
+    if decomposition and decomposition.get("available"):
+        d = decomposition
+        plain = summaries.get(d["models"][0], {}).get("label", d["models"][0])
+        text += (f" Against the {plain} law ({100 * d['p_stable']['plain_at_own_mu']:.1f} % on the same "
+                 f"applications) the difference of {d['total']:+.1f} percentage points is {d['mu_definition']:+.1f} "
+                 f"from the definition of μ (the law's steady state μ₀ at the operating point instead of the mean "
+                 f"measured COF) and {d['friction_dynamics']:+.1f} from the friction dynamics.")
+    text += (f" The law's model error alone, all else fixed, spans {100 * p['min']:.1f} % to "
+             f"{100 * p['max']:.1f} %; the finite, serially correlated sequence of applications gives a "
+             f"{100 * r['bootstrap']['level']:.0f} % confidence interval of "
+             f"{100 * ci['lo']:.1f} … {100 * ci['hi']:.1f} % ({r['bootstrap']['method']} bootstrap).")
+    return text
+
+
+def _operating_point(choice: str, scales: dict) -> dict:
+    """summary.json ``operating_point``: the choice and what it means for every rescaled law."""
+    meaning = {"median": "every application's law mapped with one factor s from the procedure's median "
+                         "load-speed level to the model's operating point",
+               "per-application": "every application's law mapped with its own factor s_i from its own mean "
+                                  "load-speed level to the model's operating point",
+               "model": "the identified parameters used as they are (s = 1), the law's steady state at the "
+                        "model's own operating point"}
+    return {"choice": choice, "meaning": meaning[choice],
+            "models": {n: e.get("description", "") for n, e in scales.items()},
+            "assumption": "the brake model is evaluated at one operating point (steady sliding at its default "
+                          "mechanics); the tribometer -> model similarity is the law file's declaration, not a "
+                          "result of the paper; time is not scaled (see time_scale_sweep)"}
+
+
+def _headline_sweep(summaries: dict) -> dict | None:
+    """The time-scale sweep of the most detailed friction model (``results.MODEL.time_scale_sweep``)."""
+    name = max(summaries, key=lambda k: summaries[k]["friction_law_states"])
+    sweep = summaries[name].get("time_scale_sweep")
+    return {"model": name, **sweep} if sweep else None
 
 
 def run_study(data: str | Path | None = None, columns: dict | None = None,
@@ -333,25 +440,29 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
     stages = stages or Stages(quiet=True)
     executor = executor or Executor()
     options, models, sources = _load_models(options, stages)
-    path, procedure, apps, scales = _load_data(data, columns, options, models, stages)
+    path, procedure, apps, sims = _load_data(data, columns, options, models, stages)
+    scales = {n: sim.entry for n, sim in sims.items()}
     by_model = _identify(apps, options, executor, stages)
     with stages.stage("stability"):
-        studies = {n: _analyse(n, by_model[n], options, scales.get(n, {}).get("s")) for n in options.models}
+        studies = {n: _analyse(n, by_model[n], options, sims[n].s if n in sims else None) for n in options.models}
         for n, ms in studies.items():
             ms.source = sources[n]
     _require_usable(studies, path)
     with stages.stage("statistics"):
-        summaries = {n: _summarise(ms, options) for n, ms in studies.items()}
+        block = procedure_block_length(studies, options)
+        summaries = {n: _summarise(ms, options, block) for n, ms in studies.items()}
         for n, ms in studies.items():
             ms.summary = summaries[n]
             if n in scales:
                 ms.summary["similarity"] = scales[n]
+    added = run_addons(studies, sims, options, stages)
     if options.mc > 0:
         for k, ms in enumerate(studies.values()):
             ms.summary["monte_carlo"] = _monte_carlo(ms, options, executor, k, stages)
     with stages.stage("bias example"):
         example = _example(apps, studies, options)
-    summary = _summary(summaries, path, data is None, procedure, apps, scales, models, options, executor, stages)
+    summary = _summary(summaries, path, data is None, procedure, apps, scales, models, options, executor, stages,
+                       added["decomposition"])
     reader = {a.id: a.decisions() for a in procedure.index}
     return StudyResult(summary, studies, _mean_cof(apps, by_model), example,
                        np.array([int(a.id) for a in apps], dtype=np.int64), reader)
@@ -360,7 +471,9 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
 def _load_models(options: StudyOptions, stages: Stages):
     """Load every model once (registry) and build its evaluator; names must be distinct."""
     from ..errors import UserError
+    from .operating import check_choice
 
+    check_choice(options.operating_point)
     with stages.stage("models"):
         sources = {registry.model(given).name: str(given) for given in options.models}
         if len(sources) < len(options.models):
@@ -381,9 +494,9 @@ def _load_data(data, columns, options: StudyOptions, models: dict, stages: Stage
         procedure = open_procedure(path, columns, options.read_options)
         procedure.require_usable()
         apps = list(procedure.applications())
-        scales = {n: _scaling(apps, m, options.backend) for n, m in models.items()
-                  if _needs_scaling(law_of(m))}
-    return path, procedure, apps, scales
+        sims = {n: _scaling(apps, m, options.backend, options.operating_point) for n, m in models.items()
+                if _needs_scaling(law_of(m))}
+    return path, procedure, apps, sims
 
 
 def _needs_scaling(law) -> bool:
@@ -447,13 +560,17 @@ def _mean_cof(apps, by_model: dict) -> np.ndarray:
     return mean_cof
 
 
-def _summary(summaries, path, synthetic, procedure, apps, scales, models, options, executor, stages) -> dict:
+def _summary(summaries, path, synthetic, procedure, apps, scales, models, options, executor, stages,
+             decomposition=None) -> dict:
     """The summary.json dict."""
     first = next(iter(scales.values()), None)
+    comparison = _comparison(summaries, decomposition)
     return {
         "results": summaries,
-        "headline": _headline(summaries),
-        "comparison": _comparison(summaries),
+        "headline": _headline(summaries, decomposition),
+        "comparison": comparison,
+        "operating_point": _operating_point(options.operating_point, scales),
+        "time_scale_sweep": _headline_sweep(summaries),
         "data": {"path": str(path), "name": path.name, "sha256": procedure.sha256,
                  "synthetic": synthetic,
                  "n_applications": len(apps),
@@ -467,7 +584,10 @@ def _summary(summaries, path, synthetic, procedure, apps, scales, models, option
             "seed": int(options.seed),
             "options": {"alphas": [float(a) for a in fuzzy.check_alphas(options.alphas)],
                         "n_boot": options.n_boot, "ci_level": options.ci_level,
-                        "bootstrap_method": options.bootstrap_method, "mc": options.mc,
+                        "bootstrap_method": options.bootstrap_method, "block_length": options.block_length,
+                        "mc": options.mc,
+                        "operating_point": options.operating_point, "extremes_check": options.extremes_check,
+                        "identification_draws": options.identification_draws, "sweeps": options.sweeps,
                         "chunk_size": options.chunk_size, "backend": options.backend,
                         "fit": dict(options.fit_options or {})},
             "evaluators": {n: str(getattr(registry.evaluator(n, options.backend), "backend", options.backend))
@@ -478,33 +598,13 @@ def _summary(summaries, path, synthetic, procedure, apps, scales, models, option
     }
 
 
-def _scaling(apps, model, backend: str) -> dict:
-    """Tribometer -> model scale factor s = q_model / q_ref of the law's matched quantity
-    (the law's ``[similarity]``, the mechanics' ``[operating_point]``; :mod:`modelgen.data.scaling`)."""
-    from ..data import scaling
+def _scaling(apps, model, backend: str, choice: str = "median"):
+    """Tribometer -> model scale factors of the law's matched quantity under the operating-point
+    ``choice`` (the law's ``[similarity]``, the mechanics' ``[operating_point]``;
+    :func:`.operating.similarity`)."""
+    from .operating import similarity
 
-    law = law_of(model)
-    sim = scaling.require_similarity(law)
-    point = scaling.operating_point(model, backend)
-    quantity = scaling.matched_quantity(law)
-    q_ref = scaling.reference_value([scaling.application_quantity(a, law, quantity) for a in apps])
-    s = scaling.scale_factor(point["q"], q_ref)
-    mapped = ", ".join(_mapped(name, e) for name, e in sim["exponents"].items()
-                       if name in {str(p) for p in law.params})
-    return {"s": s, "r_ref_model": point["q"], "p_ref_tribometer_w": q_ref, "model": model.name,
-            "quantity": sim["text"], "operating_point": point["inputs"],
-            "description": f"the law's matched quantity {sim['text']} in the model is s times its tribometer "
-                           f"value, s = q_model / q_ref = {point['q']:.4g} / {q_ref:.4g} = {s:.4g} (q_model at "
-                           f"the steady state of {model.name} at its defaults, q_ref = median over applications "
-                           f"of the mean measured value); every application is evaluated at this one operating "
-                           f"point; parameters in model units: {mapped}."}
-
-
-def _mapped(name: str, exponents: dict) -> str:
-    e = exponents["quantity"]
-    if e == 0:
-        return f"{name} unchanged"
-    return f"{name}·s^{e:g}"
+    return similarity(apps, model, backend, choice)
 
 
 def _example(apps, studies: dict[str, ModelStudy], opts: StudyOptions) -> dict:

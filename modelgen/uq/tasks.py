@@ -28,7 +28,9 @@ class AppRecord:
     (lo, hi) per band output relative to the fitted law, in the law's band order;
     ``trace``: downsampled bias series {"time" s, output: bias} for the bias figures, or
     None; ``strategy``: the identification strategy; ``covariance``: (n_law, n_law) or None
-    (:class:`modelgen.identify.fit.ApplicationFit`).
+    (:class:`modelgen.identify.fit.ApplicationFit`); ``refitter``: the fit's refit data
+    (small, picklable; None when the law is refitted by Gauss-Newton per point), for the
+    global check of the alpha-cut extremes (:mod:`.checks`).
     """
 
     model: str
@@ -42,6 +44,7 @@ class AppRecord:
     trace: dict | None = None
     strategy: str = ""
     covariance: np.ndarray | None = None
+    refitter: object = None
 
 
 def law_of(model):
@@ -83,6 +86,7 @@ def band_record(model: str, estimator, alphas) -> AppRecord:
     out[grid.peak] = [rec.params[k] for k in law_names]
     out[others] = np.asarray(estimator.refit(shifts[others]), dtype=np.float64)
     rec.grid_params = out
+    rec.refitter = getattr(fit, "_refitter", None)
     if fit.trace is not None:
         t = fit.trace
         rec.trace = {"time": t["time"], **{k: t["measured"][k] - t["simulated"][k] for k in names}}

@@ -1,0 +1,140 @@
+"""The analyses the study adds to each model after its statistics, in one place.
+
+Per model (each switchable in :class:`~.study.StudyOptions`, all on by default — their
+cost is measured in ``docs/study.md``):
+
+* the global check of the alpha-cut extremes (``extremes_check``; :func:`.checks.extremes_check`);
+* the identification uncertainty propagated to max Re (``identification_draws``;
+  :func:`.checks.identification`), combined with the refined band envelopes;
+* the reference-value and time-scale sweeps of the similarity (``sweeps``;
+  :mod:`.operating`), with the frozen-friction limit of every law with states taken from a
+  constant-coefficient model of the same mechanics in the study (:mod:`.decomposition`);
+
+and across models the decomposition of the shift of P(stable) between the constant and
+the most detailed law (``comparison.decomposition``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import checks, decomposition, operating
+from .progress import Stages
+
+
+@dataclass
+class Frozen:
+    """The frozen-friction limit of one law with states: ``max_re`` (n,) of the constant
+    law ``plain`` at the law's steady coefficient ``mu0`` (n,); None with ``reason``."""
+
+    max_re: np.ndarray | None = None
+    mu0: np.ndarray | None = None
+    plain: str = ""
+    reason: str = ""
+
+
+def run_addons(studies: dict, sims: dict, options, stages: Stages) -> dict:
+    """Add the entries to every ``ms.summary`` (and its applications.csv columns); returns
+    ``{"decomposition": dict | None, "frozen": {model with states: Frozen}}``."""
+    for k, ms in enumerate(studies.values()):
+        _checks(ms, k, options, stages)
+    frozen = _frozen_limits(studies, options.backend)
+    for name, ms in studies.items():
+        if name in sims:
+            ms.columns["scale_factor"] = np.where(np.isfinite(ms.nominal), _scale(ms), np.nan)
+        f = frozen.get(name)
+        if f is not None and f.max_re is not None:
+            ms.columns["mu0"] = f.mu0
+            ms.columns["max_re_frozen"] = f.max_re
+    if options.sweeps:
+        with stages.stage("sweeps"):
+            for name in studies:
+                _sweeps(studies, name, sims.get(name), frozen.get(name, Frozen()), options.backend)
+    return {"decomposition": _decomposition(studies, frozen, options.backend), "frozen": frozen}
+
+
+def _checks(ms, index: int, options, stages: Stages) -> None:
+    """The extremes check and the identification uncertainty of one model."""
+    s = _scale(ms)
+    envelopes = None
+    if options.extremes_check:
+        with stages.stage(f"extremes check {ms.label}"):
+            entry, check = checks.extremes_check(ms, s, options.backend)
+            ms.summary["fuzzy"]["extremes_check"] = entry
+            if check is not None:
+                envelopes = (check.lower, check.upper)
+    if options.identification_draws > 0:
+        with stages.stage(f"identification uncertainty {ms.label}"):
+            if envelopes is None:
+                envelopes = ms.grid.envelope(np.where(np.isfinite(ms.nominal)[:, None], ms.values, np.nan))
+            entry, columns = checks.identification(ms, s, options.backend, (int(options.seed), 0x1D, index),
+                                                   options.identification_draws, *envelopes)
+            ms.summary["identification"] = entry
+            ms.columns.update(columns)
+
+
+def _sweeps(studies: dict, name: str, sim, frozen: Frozen, backend: str) -> None:
+    ms = studies[name]
+    if sim is not None:
+        ms.summary["reference_sensitivity"] = operating.reference_sweep(ms, sim, backend)
+    sweep = operating.time_scale_sweep(ms, _scale(ms), backend, frozen.max_re, _frozen_source(studies, name, frozen))
+    if sweep.get("available") and sweep.get("frozen_limit") is None:
+        sweep["frozen_limit_reason"] = frozen.reason
+    elif sweep.get("available"):
+        freq = decomposition.dominant_frequency(studies[frozen.plain], frozen.mu0, backend)
+        freq = freq[np.isfinite(freq) & np.isfinite(ms.nominal)]
+        sweep["frozen_limit"]["mode_frequency_hz"] = float(np.median(freq)) if freq.size else None
+    ms.summary["time_scale_sweep"] = sweep
+
+
+def _scale(ms) -> np.ndarray:
+    return ms.scale if ms.scale is not None else np.ones(ms.nominal.size)
+
+
+def plain_and_rich(studies: dict) -> tuple[str | None, str | None]:
+    """The comparison's pair: the first constant law and the first law with the most states."""
+    states = {n: ms.n_law_states() for n, ms in studies.items()}
+    plain = [n for n, k in states.items() if k == 0]
+    most = max(states.values()) if states else 0
+    rich = [n for n, k in states.items() if k == most and most > 0]
+    return (plain[0] if plain else None), (rich[0] if rich else None)
+
+
+def _frozen_limits(studies: dict, backend: str) -> dict:
+    """Every model with states -> :class:`Frozen` from the first constant law that allows it."""
+    from .. import registry
+
+    plains = [n for n, ms in studies.items()
+              if decomposition.constant_coefficient_parameter(registry.model(ms.source or n)) is not None]
+    out = {}
+    for name, ms in studies.items():
+        if ms.n_law_states() == 0:
+            continue
+        out[name] = Frozen(reason="no constant-coefficient model in the study")
+        for plain in plains:
+            max_re, mu0, reason = decomposition.frozen_limit(studies[plain], ms, backend)
+            out[name] = Frozen(max_re, mu0, plain if max_re is not None else "", reason)
+            if max_re is not None:
+                break
+    return out
+
+
+def _frozen_source(studies: dict, name: str, f: Frozen) -> str:
+    if f.max_re is None:
+        return ""
+    return (f"{studies[f.plain].label} model ({f.plain}) at the {studies[name].label} law's steady-state "
+            f"coefficient mu_0 of each application: the limit of slow friction dynamics")
+
+
+def _decomposition(studies: dict, frozen: dict, backend: str) -> dict | None:
+    plain, rich = plain_and_rich(studies)
+    if plain is None or rich is None:
+        return None
+    f = frozen.get(rich, Frozen())
+    if f.max_re is None or f.plain != plain:
+        max_re, _, reason = decomposition.frozen_limit(studies[plain], studies[rich], backend)
+    else:
+        max_re, reason = f.max_re, ""
+    return decomposition.decompose(studies[plain], studies[rich], max_re, reason)

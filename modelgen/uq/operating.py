@@ -1,0 +1,331 @@
+"""Where the study evaluates each application's friction law, and what that choice does.
+
+A law identified on a tribometer runs in the brake model at the model's own operating
+point (the mechanics file's ``[operating_point]``: steady sliding at the default
+mechanics). How its parameters get there is the law file's ``[similarity]``
+(:mod:`modelgen.data.scaling`): one factor ``s = q_model / q_ref`` of the matched quantity
+``q`` per application. Three choices of ``q_ref`` (``modelgen run --operating-point``):
+
+* ``median`` (default): ``q_ref`` is the median over the applications of each one's mean
+  ``q``; every application is mapped with the same ``s``, so its law is carried from the
+  procedure's typical load-speed product to the model's;
+* ``per-application``: ``q_ref`` is the application's own mean ``q`` (``s_i = q_model /
+  q_i``), so every law is read at the load-speed product it was measured at;
+* ``model``: ``s = 1``, the identified parameters are used in the model as they are (the
+  paper's equations (13)-(17) read this way: the law's steady state at the model's own
+  load-speed product, no rescaling).
+
+None of the three is implied by the paper; each is an assumption of the study and the
+result depends on it, so the study also reports
+
+* :func:`reference_sweep`: P(stable) over a range of reference values ``q_ref`` (the
+  range the applications span), with the three choices marked;
+* :func:`time_scale_sweep`: P(stable) and max Re with the law's rates ``f`` times faster
+  relative to the mechanics (the law file's ``time`` exponents), ``f`` from 1e-3 to 1e3,
+  against the frozen-friction limit: a constant coefficient at the law's steady state
+  ``mu_0`` (:func:`steady_coefficient`), which the dynamic law approaches as its rates
+  become slow against the brake's modes (a brake squealing at kHz against a friction
+  state that relaxes in seconds).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import registry
+from ..errors import UserError
+from . import cdf
+
+CHOICES = ("median", "per-application", "model")
+DEFAULT_CHOICE = "median"
+#: rate factors of the time-scale sweep, 1e-3 ... 1e3 (f = 1 is the study itself)
+TIME_FACTORS = tuple(10.0 ** (k / 2) for k in range(-6, 7))
+#: reference values of the sensitivity sweep (log-spaced over the applications' range)
+REFERENCE_POINTS = 13
+
+
+@dataclass
+class Similarity:
+    """The tribometer -> model map of one model under one operating-point choice.
+
+    ``s`` (n,): scale factor per application (NaN where the application has none);
+    ``q_applications`` (n,): each application's mean matched quantity on its measured
+    inputs (NaN where not usable or not declared); ``q_model``: the quantity at the
+    model's operating point; ``q_median``: the median of ``q_applications``; ``entry``:
+    the summary.json record (``results.MODEL.similarity``)."""
+
+    choice: str
+    s: np.ndarray
+    q_model: float | None
+    q_applications: np.ndarray
+    q_median: float | None
+    entry: dict = field(default_factory=dict)
+
+
+def check_choice(choice: str) -> str:
+    if choice not in CHOICES:
+        raise UserError(f"--operating-point: unknown choice {choice!r} (use {', '.join(CHOICES)})")
+    return choice
+
+
+def check_declarations(models, choice: str) -> None:
+    """Refuse (one line naming the law file) a choice that needs a ``[similarity]`` the law lacks.
+
+    ``median`` and ``per-application`` map a law with inputs through its declaration;
+    ``model`` uses the parameters as identified and needs none. Checked before any work.
+    """
+    check_choice(choice)
+    if choice == "model":
+        return
+    for model in models:
+        law = model.spec.law                       # the file as read: no derivation needed
+        if law.inputs and law.similarity is None:
+            raise UserError(f"--operating-point {choice}: friction law {law.name!r} has inputs "
+                            f"({', '.join(law.inputs)}) but declares no [similarity], so its tribometer parameters "
+                            "cannot be mapped to the model (declare it, docs/model-files.md, or use "
+                            "--operating-point model)", source=str(law.path))
+
+
+def similarity(apps, model, backend: str, choice: str = DEFAULT_CHOICE) -> Similarity:
+    """The map of ``model``'s law for the applications ``apps`` (procedure order) under ``choice``.
+
+    ``median`` and ``per-application`` need the law's ``[similarity]`` and the mechanics'
+    ``[operating_point]`` (a one-line refusal naming the file otherwise); ``model`` needs
+    neither (the parameters are used as identified).
+    """
+    from ..data import scaling
+
+    check_choice(choice)
+    law = model.symbolic.friction_law
+    n = len(apps)
+    if choice == "model" and law.similarity is None:
+        return Similarity(choice, np.ones(n), None, np.full(n, np.nan), None, _entry_model_only(model))
+    sim = scaling.require_similarity(law)
+    point = scaling.operating_point(model, backend)
+    quantity = scaling.matched_quantity(law)
+    q_apps = np.array([scaling.application_quantity(a, law, quantity) for a in apps], dtype=np.float64)
+    q_median = scaling.reference_value(q_apps)
+    q_model = point["q"]
+    s_median = scaling.scale_factor(q_model, q_median)
+    if choice == "median":
+        s = np.full(n, s_median)
+    elif choice == "per-application":
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where(np.isfinite(q_apps) & (q_apps > 0), q_model / q_apps, np.nan)
+    else:
+        s = np.ones(n)
+    mapped = ", ".join(_mapped(name, e) for name, e in sim["exponents"].items()
+                       if name in {str(p) for p in law.params})
+    p_ref = q_median if choice != "model" else q_model
+    entry = {"s": s_median if choice != "model" else 1.0, "r_ref_model": q_model, "p_ref_tribometer_w": p_ref,
+             "model": model.name, "quantity": sim["text"], "operating_point": point["inputs"],
+             "choice": choice, "q_ref_median": q_median,
+             "description": _description(choice, sim["text"], model.name, q_model, q_median, s_median, s, mapped)}
+    if choice == "per-application":
+        finite = s[np.isfinite(s)]
+        entry["s_per_application"] = {"min": float(finite.min()), "median": float(np.median(finite)),
+                                      "max": float(finite.max())} if finite.size else None
+    return Similarity(choice, s, q_model, q_apps, q_median, entry)
+
+
+def _entry_model_only(model) -> dict:
+    return {"s": 1.0, "r_ref_model": None, "p_ref_tribometer_w": None, "model": model.name, "quantity": None,
+            "operating_point": None, "choice": "model", "q_ref_median": None,
+            "description": f"the identified parameters are used in {model.name} as they are (s = 1); the law "
+                           "declares no [similarity], so no other operating point can be compared"}
+
+
+def _mapped(name: str, exponents: dict) -> str:
+    e = exponents["quantity"]
+    return f"{name} unchanged" if e == 0 else f"{name}·s^{e:g}"
+
+
+def _description(choice, text, model, q_model, q_median, s_median, s, mapped) -> str:
+    where = (f"the law's matched quantity {text} is {q_model:.4g} at the steady state of {model} at its "
+             f"defaults (q_model)")
+    if choice == "median":
+        how = (f"every application is mapped with one factor s = q_model / q_ref = {q_model:.4g} / "
+               f"{q_median:.4g} = {s_median:.4g}, q_ref the median over applications of each one's mean "
+               f"measured {text}: every application is evaluated at this one operating point")
+    elif choice == "per-application":
+        finite = s[np.isfinite(s)]
+        rng = f"{finite.min():.4g} … {finite.max():.4g}" if finite.size else "none"
+        how = (f"each application is mapped with its own factor s_i = q_model / q_i (q_i its own mean measured "
+               f"{text}; s_i from {rng}, median {s_median:.4g} for the median choice): every law is read at "
+               f"the load-speed level it was measured at and evaluated at the model's one operating point")
+    else:
+        how = (f"the identified parameters are used as they are (s = 1; the procedure's median {text} is "
+               f"{q_median:.4g}): the law's steady state is taken at the model's own {text}, as the paper's "
+               f"equations (13)-(17) read")
+    return f"{where}; {how}; parameters in model units: {mapped}; time is not scaled."
+
+
+# ----------------------------------------------------------------------------- steady coefficient
+def steady_coefficient(model_name: str, params: dict, backend: str = "auto") -> np.ndarray:
+    """The law's coefficient of friction at the model's steady state, ``mu_0`` (N,).
+
+    ``params``: law parameters in model units, name -> (N,) (mechanics at their
+    defaults). The coefficient expression of the law file is evaluated at the steady
+    state of the model (its states there, and its inputs at the mechanics'
+    ``[operating_point]``); NaN where the steady state is invalid.
+    """
+    import sympy
+
+    model = registry.model(model_name)
+    law = model.symbolic.friction_law
+    n = len(next(iter(params.values()))) if params else 1
+    values = {k: np.broadcast_to(np.asarray(v, dtype=np.float64), (n,)) for k, v in model.parameters.items()}
+    values.update({k: np.asarray(v, dtype=np.float64).reshape(n) for k, v in params.items()})
+    needed = law.coefficient.free_symbols
+    names = {s.name for s in needed}
+    if names <= set(values):                          # a bare parameter (Coulomb): no steady state needed
+        symbols = sorted(needed, key=lambda x: x.name)
+        fn = sympy.lambdify(symbols, law.coefficient, modules="numpy")
+        return np.broadcast_to(np.asarray(fn(*(values[s.name] for s in symbols)), dtype=np.float64), (n,)).copy()
+    eq = registry.evaluator(model_name, backend).equilibrium(params)
+    namespace = dict(values)
+    namespace.update({f"{k}_0": np.asarray(v, dtype=np.float64).reshape(n) for k, v in eq.items()})
+    namespace.update({str(z): namespace[f"{z}_0"] for z in law.states if f"{z}_0" in namespace})
+    inputs = {str(x) for x in law.inputs}
+    if inputs & names:
+        point = model.symbolic.operating_point
+        if point is None or not inputs <= set(point):
+            raise UserError(f"mechanics of {model.name!r} declares no [operating_point] for the law's inputs: the "
+                            "steady coefficient of friction cannot be evaluated (docs/model-files.md)",
+                            source=str(model.spec.mechanics.path))
+        for name in inputs:
+            expr = point[name]
+            symbols = sorted(expr.free_symbols, key=lambda x: x.name)
+            fn = sympy.lambdify(symbols, expr, modules="numpy")
+            namespace[name] = np.broadcast_to(np.asarray(fn(*(namespace[s.name] for s in symbols)),
+                                                         dtype=np.float64), (n,))
+    symbols = sorted(needed, key=lambda x: x.name)
+    fn = sympy.lambdify(symbols, law.coefficient, modules="numpy")
+    return np.broadcast_to(np.asarray(fn(*(namespace[s.name] for s in symbols)), dtype=np.float64), (n,)).copy()
+
+
+# ----------------------------------------------------------------------------- sweeps
+def nominal_parameters(ms) -> dict:
+    """Identified (tribometer-unit) parameters of every application, name -> (n,); NaN where unusable."""
+    usable = np.isfinite(ms.nominal)
+    return {k: np.array([r.params.get(k, np.nan) if ok else np.nan for r, ok in zip(ms.records, usable)])
+            for k in ms.parameter_names}
+
+
+def _evaluate(model_name: str, backend: str, params: dict) -> np.ndarray:
+    keep = np.all([np.isfinite(v) for v in params.values()], axis=0)
+    out = np.full(keep.size, np.nan)
+    if keep.any():
+        ev = registry.evaluator(model_name, backend)
+        out[keep] = np.asarray(ev.max_real({k: v[keep] for k, v in params.items()}), dtype=np.float64)
+    return out
+
+
+def _max_real_summary(values) -> dict:
+    x = cdf.finite(values)
+    if not x.size:
+        return {"median": None, "q05": None, "q95": None, "mean": None}
+    q05, med, q95 = np.quantile(x, [0.05, 0.5, 0.95])
+    return {"median": float(med), "q05": float(q05), "q95": float(q95), "mean": float(x.mean())}
+
+
+def reference_sweep(ms, sim: Similarity, backend: str, points: int = REFERENCE_POINTS) -> dict:
+    """P(stable) of ``ms``'s nominal laws over a range of one common reference value ``q_ref``.
+
+    ``s = q_model / q_ref`` for every application, ``q_ref`` log-spaced over the range
+    of the usable applications' own mean ``q`` (the median included); the three
+    operating-point choices are given beside the curve. Returns the summary.json entry
+    ``results.MODEL.reference_sensitivity`` or ``{"available": False, "reason"}``.
+    """
+    from ..data import scaling
+
+    law = registry.model(ms.source or ms.name).symbolic.friction_law
+    if sim.q_model is None:
+        return {"available": False, "reason": f"law {law.name!r} declares no [similarity]"}
+    usable = np.isfinite(ms.nominal) & np.isfinite(sim.q_applications) & (sim.q_applications > 0)
+    q = sim.q_applications[usable]
+    if q.size < 2 or not q.max() > q.min():
+        return {"available": False, "reason": "the applications do not span a range of the matched quantity"}
+    raw = nominal_parameters(ms)
+    grid = np.unique(np.concatenate([np.geomspace(q.min(), q.max(), points), [sim.q_median]]))
+    name = ms.source or ms.name
+    p, n_valid = [], []
+    for q_ref in grid:
+        values = _evaluate(name, backend, scaling.to_model_units(raw, sim.q_model / q_ref, law))
+        x = values[usable]
+        p.append(cdf.p_stable(x))
+        n_valid.append(int(np.isfinite(x).sum()))
+    choices = {}
+    for choice, s in (("median", np.full(ms.nominal.size, sim.q_model / sim.q_median)),
+                      ("per-application", np.where(usable, sim.q_model / np.where(usable, sim.q_applications, 1.0),
+                                                   np.nan)),
+                      ("model", np.ones(ms.nominal.size))):
+        if choice == sim.choice:
+            x = ms.nominal[usable]
+        else:
+            x = _evaluate(name, backend, scaling.to_model_units(raw, s, law))[usable]
+        choices[choice] = {"p_stable": cdf.p_stable(x), "n_valid": int(np.isfinite(x).sum())}
+    return {"available": True, "quantity": sim.entry.get("quantity"), "q_model": sim.q_model,
+            "q_ref": [float(v) for v in grid], "s": [float(sim.q_model / v) for v in grid],
+            "p_stable": p, "n_valid": n_valid, "q_median": sim.q_median,
+            "q_range": [float(q.min()), float(q.max())], "n_applications": int(usable.sum()),
+            "choices": choices, "chosen": sim.choice,
+            "method": "the nominal law of every usable application mapped with one factor s = q_model / q_ref "
+                      "for each q_ref (log-spaced over the applications' own mean values, the median "
+                      "included); P(stable) over the applications valid at that q_ref"}
+
+
+def time_scale_sweep(ms, s: np.ndarray, backend: str, frozen: np.ndarray | None = None,
+                     frozen_source: str = "", factors=TIME_FACTORS) -> dict:
+    """P(stable) and max Re of ``ms``'s nominal laws with the law's rates ``f`` times faster.
+
+    ``s`` (n,): the study's scale factors; ``frozen`` (n,): max Re of the frozen-friction
+    limit per application (a constant coefficient at ``mu_0``), or None. The parameters
+    are mapped through the law file's ``time`` exponents (``p -> p f**(-e_time)``); the
+    steady state does not move, only how fast the friction state follows the mechanics.
+    Returns ``results.MODEL.time_scale_sweep`` or ``{"available": False, "reason"}``.
+    """
+    from ..data import scaling
+
+    model = registry.model(ms.source or ms.name)
+    law = model.symbolic.friction_law
+    if not law.states:
+        return {"available": False, "reason": f"law {law.name!r} has no states: its coefficient follows the "
+                                              "mechanics instantly, there is no rate to scale"}
+    if law.similarity is None:
+        return {"available": False, "reason": f"law {law.name!r} declares no [similarity] time exponents: the "
+                                              "study does not know how its rates scale (docs/model-files.md)"}
+    usable = np.isfinite(ms.nominal)
+    raw = nominal_parameters(ms)
+    name = ms.source or ms.name
+    p, stats, n_valid = [], [], []
+    for f in factors:
+        if f == 1.0:
+            values = ms.nominal
+        else:
+            values = _evaluate(name, backend, scaling.to_model_units(raw, s, law, time_factor=f))
+        x = values[usable]
+        p.append(cdf.p_stable(x))
+        n_valid.append(int(np.isfinite(x).sum()))
+        stats.append(_max_real_summary(x))
+    out = {"available": True, "factors": [float(f) for f in factors], "p_stable": p, "n_valid": n_valid,
+           "max_real": {k: [st[k] for st in stats] for k in ("median", "q05", "q95", "mean")},
+           "n_applications": int(usable.sum()),
+           "exponents": {k: e["time"] for k, e in law.similarity["exponents"].items()
+                         if k in set(ms.parameter_names) and e["time"]},
+           "frozen_limit": None,
+           "method": "rates f times faster relative to the mechanics through the law file's time exponents "
+                     "(p -> p f^(-e_time)), nominal law of every usable application at the study's operating "
+                     "point; f = 1 is the study itself"}
+    if frozen is not None:
+        x = np.asarray(frozen, dtype=np.float64)[usable]
+        out["frozen_limit"] = {"p_stable": cdf.p_stable(x), "max_real": _max_real_summary(x),
+                               "n_valid": int(np.isfinite(x).sum()), "source": frozen_source}
+    reference = out["frozen_limit"]["p_stable"] if frozen is not None else p[list(factors).index(1.0)]
+    gaps = np.abs(np.asarray(p, dtype=np.float64) - reference)
+    k = int(np.nanargmax(gaps)) if np.isfinite(gaps).any() else 0
+    out["largest_departure"] = {"factor": float(factors[k]), "p_stable": p[k], "pp": 100.0 * float(p[k] - reference),
+                                "from": "frozen_limit" if frozen is not None else "f = 1"}
+    return out
