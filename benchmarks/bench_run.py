@@ -52,11 +52,11 @@ def main() -> int:
         rows.append(("warm", wall, summary))
     print(f"default study, executor: {'in-process' if not args.workers else f'{args.workers} processes'}")
     stages = list(rows[0][2]["provenance"]["timings"])
-    print(f"{'stage':<26}" + "".join(f"{name:>10}" for name, _, _ in rows))
+    print(f"{'stage':<38}" + "".join(f"{name:>10}" for name, _, _ in rows))
     for stage in stages:
-        print(f"{stage:<26}" + "".join(f"{s['provenance']['timings'].get(stage, float('nan')):>10.2f}"
+        print(f"{stage:<38}" + "".join(f"{s['provenance']['timings'].get(stage, float('nan')):>10.2f}"
                                        for _, _, s in rows))
-    print(f"{'wall (process)':<26}" + "".join(f"{wall:>10.2f}" for _, wall, _ in rows))
+    print(f"{'wall (process)':<38}" + "".join(f"{wall:>10.2f}" for _, wall, _ in rows))
     for name, wall, _ in rows:
         print(f"{name}: {wall:.1f} s, target {TARGETS[name]:.0f} s, ratio {wall / TARGETS[name]:.2f}"
               f" ({'meets' if wall <= TARGETS[name] else 'misses'} the target)")
