@@ -124,3 +124,17 @@ def test_write_outputs(result, tmp_path):
     assert [r["n_bridged"] for r in rows[:3]] == ["1", "2", "0"]
     assert "How the measurement was read" in html and "1234" in html and "not subtracted" in html
     assert set(paths) >= {"summary.json", "applications.csv", "report.html"}
+
+
+def test_bias_figures_take_each_models_own_time_axis(result):
+    """A law fitted on averaged windows (output error) keeps a shorter trace than one fitted
+    on every sample: each model's bias figure and the comparison use its own time axis."""
+    from dataclasses import replace as dc_replace
+
+    t_long, t_short = np.arange(200) * 0.1, np.arange(50) * 0.4
+    example = {"application": 1, "time": t_long, "times": {"m_coulomb": t_long, "m_ostermeyer": t_short},
+               "biases": {"m_coulomb": {"mu": 0.02 * np.sin(t_long)},
+                          "m_ostermeyer": {"mu": 0.005 * np.sin(t_short), "T_p": np.cos(t_short)}}}
+    figs = write.build_figures(dc_replace(result, example=example))
+    names = [f.name for f in figs]
+    assert {"bias_m_coulomb.png", "bias_m_ostermeyer.png", "comparison_bias.png"} <= set(names)

@@ -131,13 +131,16 @@ def bias_terms(title: str, time, biases: dict[str, np.ndarray], units: dict[str,
 
 
 def bias_comparison(title: str, time, biases: dict[str, np.ndarray]) -> bytes:
-    """Fig. 16: COF bias of one application under each friction model (label -> (T,))."""
+    """Fig. 16: COF bias of one application under each friction model (label -> (T,)).
+
+    ``time``: (T,) s shared by every model, or label -> (T_label,) when the traces differ."""
     fig = _figure(8.0, 3.2)
     ax_t, ax_h = fig.subplots(1, 2, width_ratios=[3, 1])
     for color, (label, b) in zip(_MODEL_COLORS, biases.items()):
         b = np.asarray(b, dtype=np.float64)
+        t = time[label] if isinstance(time, dict) else time
         width = np.nanmax(b) - np.nanmin(b) if np.isfinite(b).any() else float("nan")
-        ax_t.plot(time, b, lw=0.7, color=color, label=f"{label} (band width {width:.3f})")
+        ax_t.plot(t, b, lw=0.7, color=color, label=f"{label} (band width {width:.3f})")
         ax_h.hist(finite(b), bins=30, orientation="horizontal", color=color, alpha=0.5)
     ax_t.axhline(0.0, color="k", lw=0.6)
     ax_t.set_xlabel("time [s]")

@@ -173,7 +173,7 @@ def build_figures(result) -> list[FigureItem]:
                                     f"(paper Figs. 9, 13)",
                 "Measured minus modelled signal over the application (left) and its histogram (right). "
                 "The range of the bias is the application's model-error band.",
-                F.bias_terms(f"{ms.label}, application #{ex['application']}", ex["time"], b,
+                F.bias_terms(f"{ms.label}, application #{ex['application']}", _time_of(ex, name), b,
                              _units(ms))))
     if len(models) > 1:
         items.append(FigureItem(
@@ -186,7 +186,8 @@ def build_figures(result) -> list[FigureItem]:
                 "comparison_bias.png", f"COF bias of application #{ex['application']} (paper Fig. 16)",
                 "The constant Coulomb COF cannot follow the time dependence of the measured COF; a law "
                 "with friction dynamics leaves a smaller, even bias and so a narrower band.",
-                F.bias_comparison(f"application #{ex['application']}", ex["time"], mu_bias)))
+                F.bias_comparison(f"application #{ex['application']}",
+                                  {models[n].label: _time_of(ex, n) for n in ex.get("biases", {})}, mu_bias)))
         items.append(FigureItem(
             "comparison_bands.png", "Polymorphic uncertainty of the friction models (paper Fig. 17)",
             "Nominal and bounding CDFs of each model in one plot: the gap between a model's dashed curves "
@@ -205,6 +206,11 @@ def build_figures(result) -> list[FigureItem]:
         "grid over each band); bars: bootstrap confidence interval of the nominal value from the finite "
         "number of applications.", F.fuzzy_membership(fz)))
     return items
+
+
+def _time_of(example: dict, model: str):
+    """The time axis of one model's bias trace (its own when the laws were fitted on different grids)."""
+    return example.get("times", {}).get(model, example["time"])
 
 
 def _similarity_figures(models: dict) -> list[FigureItem]:

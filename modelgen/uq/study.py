@@ -611,7 +611,9 @@ def _example(apps, studies: dict[str, ModelStudy], opts: StudyOptions) -> dict:
     """Bias series of one application for every model (Figs. 9, 13, 16).
 
     The application is ``opts.example_application`` or the first one usable by all models.
-    Returns {"application", "time" (T,) s from the start, "biases": model -> {signal -> (T,)}}.
+    Returns {"application", "time" (T,) s from the start, "biases": model -> {signal -> (T,)},
+    "times": model -> its own (T_m,) time axis} (laws fitted on another grid, e.g. output
+    error on averaged windows, keep traces of another length).
     """
     ids = [int(a.id) for a in apps]
     if opts.example_application is not None and int(opts.example_application) in ids:
@@ -621,12 +623,14 @@ def _example(apps, studies: dict[str, ModelStudy], opts: StudyOptions) -> dict:
         if not usable:
             return {}
         pick = usable[0]
-    biases, time = {}, None
+    biases, times = {}, {}
     for name, ms in studies.items():
         trace = ms.records[pick].trace
         if trace is not None and np.isfinite(ms.nominal[pick]):
-            time = np.asarray(trace["time"], dtype=np.float64)
+            times[name] = np.asarray(trace["time"], dtype=np.float64)
             biases[name] = {k: np.asarray(v, dtype=np.float64) for k, v in trace.items() if k != "time"}
-    if time is None:
+    if not times:
         return {}
-    return {"application": ids[pick], "time": time - time[0], "biases": biases}
+    start = min(t[0] for t in times.values())
+    times = {k: t - start for k, t in times.items()}
+    return {"application": ids[pick], "time": next(iter(times.values())), "times": times, "biases": biases}
