@@ -145,3 +145,23 @@ def test_choices_that_need_a_similarity_are_refused_before_any_work(tmp_path, ca
     operating.check_declarations([modelgen.load_model(tmp_path / "m.toml")], "model")   # needs none
     with pytest.raises(UserError, match="unknown choice 'typical'"):
         operating.check_choice("typical")
+
+
+def test_extremes_objective_reproduces_the_grid_refits(tiny):
+    """The check's objective (the records' refit data, batched in the driver, each
+    application's own scale factor) gives the max Re the workers' grid refits gave."""
+    from modelgen.uq import checks
+    from modelgen.uq.study import StudyOptions, run_study
+
+    result = run_study(tiny, options=StudyOptions(n_boot=20, operating_point="per-application",
+                                                  identification_draws=0, sweeps=False))
+    for ms in result.models.values():
+        objective, reason = checks.refit_objective(ms, ms.scale, "auto")
+        assert objective is not None, reason
+        apps = np.flatnonzero(np.isfinite(ms.nominal))
+        lo = np.array([[ms.records[i].bands[b][0] for b in ms.band_names()] for i in apps])
+        hi = np.array([[ms.records[i].bands[b][1] for b in ms.band_names()] for i in apps])
+        shifts = np.stack([ms.grid.shifts(np.minimum(a, 0), np.maximum(b, 0)) for a, b in zip(lo, hi)])
+        got = objective(np.repeat(apps, len(ms.grid)), shifts.reshape(-1, ms.grid.dim))
+        np.testing.assert_allclose(got.reshape(apps.size, -1), ms.values[apps], rtol=1e-7, atol=1e-10)
+        assert ms.summary["fuzzy"]["extremes_check"]["run"]

@@ -76,12 +76,17 @@ class _Batched:
             first = present[0]
             self._index, self._n = first.index, first.n_params
             self._mean = np.array([r.mean if r is not None else np.nan for r in refitters])
+            # the band's ends are the measured extremes themselves, as in ConstantRefit
+            self._ends = np.array([(r.band[0], r.band[1], r.lo, r.hi) if r is not None else (np.nan,) * 4
+                                   for r in refitters])
 
     def __call__(self, apps, shifts) -> np.ndarray:
         if self.kind == "shifted":
             return self._batch(apps, shifts)
         out = np.full((apps.size, self._n), np.nan)
-        out[:, self._index] = self._mean[apps] + shifts[:, 0]
+        d = shifts[:, 0]
+        lo_end, hi_end, lo, hi = self._ends[apps].T
+        out[:, self._index] = np.where(d == lo_end, lo, np.where(d == hi_end, hi, self._mean[apps] + d))
         return out
 
 
@@ -93,18 +98,17 @@ class _Carrier:
         self.params = dict.fromkeys(range(n_params))
 
 
-def extremes_check(ms, s: np.ndarray, backend: str) -> tuple[dict, extremes.ExtremesCheck | None]:
-    """``results.MODEL.fuzzy.extremes_check`` and the refined envelopes (or None when skipped).
-
-    ``ms``: the :class:`~.study.ModelStudy` (values on its grid); ``s`` (n,): scale factors.
-    """
+def refit_objective(ms, s: np.ndarray, backend: str):
+    """``objective(apps (K,), shifts (K, dim)) -> max Re (K,)`` of the law refitted to each
+    application's data shifted on its band outputs (model units, the study's evaluator), or
+    ``(None, reason)`` when the fits carry no refit data. ``s`` (n,): scale factors."""
     usable = np.isfinite(ms.nominal)
     refitters = [getattr(r, "refitter", None) if ok else None for r, ok in zip(ms.records, usable)]
     if not any(r is not None for r in refitters):
-        return {"run": False, "reason": "the fits carry no refit data (Gauss-Newton refits per point): grid only"}, None
+        return None, "the fits carry no refit data (Gauss-Newton refits per point): grid only"
     batched = _Batched(refitters, len(ms.parameter_names))
     if batched.kind is None:
-        return {"run": False, "reason": "the fits' refit data are of different kinds: grid only"}, None
+        return None, "the fits' refit data are of different kinds: grid only"
     factors = _unit_factors(ms, s)
     max_real = _max_real_model_units(ms, backend)
 
@@ -120,6 +124,18 @@ def extremes_check(ms, s: np.ndarray, backend: str) -> tuple[dict, extremes.Extr
             out[ok] = max_real(P[ok])
         return out
 
+    return objective, ""
+
+
+def extremes_check(ms, s: np.ndarray, backend: str) -> tuple[dict, extremes.ExtremesCheck | None]:
+    """``results.MODEL.fuzzy.extremes_check`` and the refined envelopes (or None when skipped).
+
+    ``ms``: the :class:`~.study.ModelStudy` (values on its grid); ``s`` (n,): scale factors.
+    """
+    objective, reason = refit_objective(ms, s, backend)
+    if objective is None:
+        return {"run": False, "reason": reason}, None
+    usable = np.isfinite(ms.nominal)
     bands = ms.band_names()
     lo = np.full((ms.nominal.size, ms.grid.dim), np.nan)
     hi = np.full_like(lo, np.nan)
