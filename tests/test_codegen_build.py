@@ -28,7 +28,7 @@ CHILD = textwrap.dedent("""
 def test_four_processes_build_the_same_library(tmp_path):
     # the processes share a cache without compiled libraries; the derivation is copied in,
     # so what they race for is the build, not sympy
-    modelgen.load_model("hoffmann_ostermeyer").symbolic
+    assert modelgen.load_model("hoffmann_ostermeyer").symbolic.n_finite == 6
     shutil.copytree(paths.cache_dir() / "symbolic", tmp_path / "cache" / "symbolic")
     env = dict(os.environ, MODELGEN_CACHE_DIR=str(tmp_path / "cache"))
     go = tmp_path / "go"
