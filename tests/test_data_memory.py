@@ -35,12 +35,15 @@ def big_file(tmp_path_factory):
 
 
 def test_streaming_peak_memory(big_file):
+    # VmHWM is the peak of the child's own memory; ru_maxrss would also count the parent's
+    # resident size at fork time (Linux keeps the high-water mark across exec)
     script = (
-        "import resource, sys\n"
+        "import sys\n"
         "from modelgen.data import open_procedure\n"
         "proc = open_procedure(sys.argv[1])\n"
         "n = sum(a.n_samples for a in proc.applications() if a.status == 'ok')\n"
-        "print(len(proc.index), n, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+        "hwm = [line.split()[1] for line in open('/proc/self/status') if line.startswith('VmHWM')][0]\n"
+        "print(len(proc.index), n, hwm)\n"
     )
     out = subprocess.run([sys.executable, "-c", script, str(big_file)], capture_output=True,
                          text=True, check=True).stdout.split()

@@ -402,7 +402,7 @@ def _parquet_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
         readers = {name: _numeric for name in SIGNALS}
         if _is_temporal(schema.field(mapping["time"]).type):
             readers["time"] = _Seconds()
-        for batch in pf.iter_batches(batch_size=BATCH_ROWS, columns=cols):
+        for batch in pf.iter_batches(batch_size=BATCH_ROWS, columns=cols, use_threads=False):
             out = {name: readers[name](batch.column(cols.index(mapping[name]))) for name in SIGNALS}
             out["application"] = batch.column(cols.index(mapping["application"]))
             yield out
