@@ -1,44 +1,113 @@
 """Discovery of a law's structure from data: the paper's data-driven path (eq. 21).
 
-Per application, every state's TVR derivative is regressed on a *full* polynomial library
-by sparse regression: best subsets of up to four terms scored by the hold-out error of
-eq. (21) on contiguous blocks (:class:`~.sparse.SubsetRegression`; the smallest support
-within 10 % of the best score wins, of those the one of least total degree). The
-coefficient of friction is smoothed less than for the fit (TVR weight
-:data:`DISCOVERY_ALPHA_MU` = 0.001 s² instead of 0.003 s²): discovery compares many
-candidate shapes of its derivative, and stronger smoothing flattens the differences.
-Thresholded ridge (:class:`~.sparse.SparseRegression`) can be passed instead; on full
-degree-3 libraries of slowly varying states its start, the full least-squares solution, is
-dominated by near-collinear columns and it returns an empty or spurious support.
-The library is built from the law's states and its input
-features: the law's definitions that use only inputs (e.g. the load-speed
-product ``r = F_n*v_r``; absolute values dropped under the sliding assumption), or the inputs
-themselves when the law defines none. Every monomial of total degree <= ``degree`` is a
-candidate (two states and one feature: 20 terms at degree 3).
+Every state's TVR derivative is regressed on a *full* polynomial library — every monomial
+of total degree <= ``degree`` in the law's states and input features (two states and one
+feature: 20 terms at degree 3). The features are the law's definitions that use only
+inputs (e.g. the load-speed product ``r = F_n*v_r``; absolute values dropped under the
+sliding assumption), or the inputs themselves when the law defines none. The coefficient
+of friction is smoothed less than for the fit (TVR weight :data:`DISCOVERY_ALPHA_MU` =
+0.001 s^2 instead of 0.003 s^2): discovery compares many candidate shapes of its
+derivative, and stronger smoothing flattens the differences.
 
-The terms found are compared with the law's own structure (the known-structure library
-mapped onto the same variables): ``matches_law`` is True when every rate's support is
-exactly the law's. Discovery needs records whose inputs vary (e.g. stop brakings, where
-the speed and so the load-speed product fall); on a held set point the library columns are
-collinear and the eq. (21) penalty returns a small or empty support rather than a spurious
-one.
+Two selections, both reported per application:
+
+* **per application** (:func:`discover`; the paper's eq. 21 on one record): best subsets
+  of up to four terms scored by the relative hold-out error on contiguous blocks
+  (:class:`~.sparse.SubsetRegression`; the smallest support within 10 % of the best
+  score, of those the one of least total degree);
+* **pooled over the procedure** (:func:`discover_procedure`, the default): the support is
+  selected once for all applications whose inputs vary (:class:`~.pooling.PooledSelection`:
+  the same rule on the mean log hold-out error, restricted to supports whose coefficients
+  agree across applications), each application keeping its own coefficients, with a
+  standard error and ``z = |coefficient| / standard error`` per term and application,
+  and a bootstrap inclusion frequency per term for the procedure. One application cannot
+  tell the law's terms from terms that absorb dynamics the law does not contain; many
+  applications with scattered parameters can (docs/identification.md, *Discovery*).
+
+An application's inputs *vary* when every input feature's standard deviation over the
+application is at least ``min_variation`` (20 %) of its RMS: stop brakings and steps do,
+a drag at a held set point does not (its feature columns are collinear with the constant
+term, any coefficient split fits). The terms found are compared with the law's own
+structure (the known-structure library mapped onto the same variables).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 import sympy as sp
 
+from ..errors import UserError
 from . import library as _library
 from .base import FitOptions, Signals, prepare
-from .sparse import SparseRegression, SubsetRegression
+from .gauss_newton import correlation_time
+from .pooling import PooledSelection, PooledStructure
+from .sparse import SparseRegression, SubsetRegression, scan_supports
 
-__all__ = ["Discovery", "discover", "discover_procedure", "discovery_rows", "features_of"]
+__all__ = ["Discovery", "DiscoveryOptions", "ProcedureDiscovery", "discover", "discover_procedure",
+           "discovery_rows", "features_of", "structure_rows"]
 
 #: TVR weight (s^2) of the coefficient column when no options are given
 DISCOVERY_ALPHA_MU = 0.001
+POOLS = ("excited", "all", "none")
+
+
+@dataclass(frozen=True)
+class DiscoveryOptions:
+    """Settings of discovery (all picklable numbers and names).
+
+    degree: total degree of the library; max_terms: largest support scanned; n_blocks:
+    contiguous hold-out blocks; tolerance: an extra term must lower the (pooled) hold-out
+    error by more than this fraction; pool: "excited" (applications whose inputs vary),
+    "all" or "none" (per application only); min_variation: the smallest standard deviation
+    over RMS of every input feature for an application to count as excited; consistency:
+    the smallest |mean| / standard deviation across the pool of every coefficient of an
+    admissible support; n_bootstrap, seed: resamples of the pool for the inclusion
+    frequencies; min_pool: fewer pooled applications than this report per-application terms.
+    """
+
+    degree: int = 3
+    max_terms: int = 4
+    n_blocks: int = 5
+    tolerance: float = 0.1
+    pool: str = "excited"
+    min_variation: float = 0.2
+    consistency: float = 3.0
+    n_bootstrap: int = 50
+    seed: int = 0
+    min_pool: int = 5
+
+    def __post_init__(self):
+        from modelgen.errors import UserError
+
+        if self.pool not in POOLS:
+            raise UserError(f"discovery pool must be one of {', '.join(POOLS)}, got {self.pool!r}")
+        checks = {"degree": (1, 6), "max_terms": (1, 6), "n_blocks": (2, 100), "n_bootstrap": (0, 10_000),
+                  "min_pool": (3, 10**9)}
+        for name, (lo, hi) in checks.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
+                raise UserError(f"discovery option {name} must be an integer in [{lo}, {hi}], got {value!r}")
+        for name in ("tolerance", "min_variation", "consistency"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                    or value < 0:
+                raise UserError(f"discovery option {name} must be a finite number >= 0, got {value!r}")
+
+    @classmethod
+    def coerce(cls, options) -> DiscoveryOptions:
+        if options is None:
+            return cls()
+        if isinstance(options, cls):
+            return options
+        from modelgen.errors import UserError
+
+        unknown = set(options) - {f.name for f in fields(cls)}
+        if unknown:
+            raise UserError(f"unknown discovery option {sorted(unknown)[0]!r}")
+        return cls(**options)
 
 
 def features_of(law) -> tuple[list[str], list]:
@@ -104,9 +173,17 @@ def _as_features(input_part: np.ndarray, feats: list) -> list[int] | None:
 
 @dataclass
 class Discovery:
-    """Result for one application: ``terms`` per state (names found), ``coefficients``
-    per state (name -> value), ``expected`` per state (the law's terms, or None),
-    ``matches_law`` (bool or None), ``condition_number`` per state, status and reason."""
+    """Result for one application.
+
+    ``terms`` per state: the names reported (the pooled structure where one was selected,
+    ``source[state] == "pooled"``, else this application's own selection); ``coefficients``
+    per state (name -> value, data units) and ``z`` (name -> |coefficient| / standard
+    error) on those terms; ``own_terms`` / ``own_coefficients``: this application's own
+    selection; ``expected`` per state: the law's terms (or None); ``matches_law`` and
+    ``own_matches_law`` (bool or None); ``condition_number`` per state (of the reported
+    terms' normalised columns); ``variation``: the smallest standard deviation over RMS of
+    the input features; ``excited`` (variation >= the option), ``in_pool``.
+    """
 
     application: int
     status: str
@@ -117,73 +194,349 @@ class Discovery:
     matches_law: bool | None = None
     condition_number: dict = field(default_factory=dict)
     n_candidates: int = 0
+    own_terms: dict = field(default_factory=dict)
+    own_coefficients: dict = field(default_factory=dict)
+    own_matches_law: bool | None = None
+    z: dict = field(default_factory=dict)
+    source: dict = field(default_factory=dict)
+    variation: float = float("nan")
+    excited: bool = False
+    in_pool: bool = False
 
 
-def discover(app, law, degree: int = 3, options=None, signals: Signals | None = None,
-             regression: SparseRegression | SubsetRegression | None = None) -> Discovery:
-    """Full-library sparse regression of every state rate of one application."""
+@dataclass
+class _Setup:
+    """What discovery needs from a law, derived once (picklable)."""
+
+    prepared: object
+    names: list
+    exprs: list
+    library: object
+    expected: dict | None
+    complexity: np.ndarray
+
+    @property
+    def states(self) -> tuple:
+        return self.prepared.states
+
+
+def _setup(law, degree: int) -> _Setup:
     prepared = prepare(law)
-    symbolic = prepared.law
-    opts = FitOptions.coerce(options if options is not None else {"alpha_mu": DISCOVERY_ALPHA_MU})
+    names, exprs = features_of(prepared.law)
+    lib = _library.polynomial(states=prepared.states, power=tuple(names), degree=degree)
+    expected = _expected_support(prepared.law, prepared, names, exprs)
+    complexity = np.array([sum(e) for e in lib.rates[0].exponents], dtype=np.float64) if lib.rates else np.zeros(0)
+    return _Setup(prepared, names, exprs, lib,
+                  dict(zip(prepared.states, (sorted(e) for e in expected))) if expected is not None else None,
+                  complexity)
+
+
+_FEATURE_FUNCTIONS: dict = {}
+
+
+def _feature_values(setup: _Setup, inputs: dict, n: int) -> dict:
+    symbols = list(setup.prepared.law.inputs)
+    out = {}
+    for name, expr in zip(setup.names, setup.exprs):
+        key = (tuple(s.name for s in symbols), str(expr))
+        fn = _FEATURE_FUNCTIONS.get(key)
+        if fn is None:
+            fn = _FEATURE_FUNCTIONS[key] = sp.lambdify(symbols, expr, modules="numpy")
+        values = np.asarray(fn(*(inputs[s.name] for s in symbols)), dtype=np.float64)
+        out[name] = np.broadcast_to(values, (n,))
+    return out
+
+
+@dataclass
+class _RateData:
+    """One rate of one application: the scan (pool members only, dropped after pooling)
+    and what the per-application refit on the pooled support needs."""
+
+    scan: object
+    correlation_time: float
+
+
+def _scan_application(app, setup: _Setup, options: FitOptions, settings: DiscoveryOptions,
+                      signals: Signals | None = None, regression=None, keep_scans: bool = True):
+    """Own selection of every rate of one application -> (Discovery, {state: _RateData})."""
+    prepared = setup.prepared
     if getattr(app, "status", "ok") != "ok":
-        return Discovery(int(app.id), "failed", getattr(app, "reason", "") or "failed in reading")
+        return Discovery(int(app.id), "failed", getattr(app, "reason", "") or "failed in reading"), {}
     missing = [s for s in prepared.states if s not in prepared.measured_states]
     if not prepared.states or missing:
         return Discovery(int(app.id), "failed", "discovery needs every state measured"
-                         + (f" ({', '.join(missing)} is not)" if missing else " (the law has no states)"))
+                         + (f" ({', '.join(missing)} is not)" if missing else " (the law has no states)")), {}
     signals = signals or Signals(app)
-    names, exprs = features_of(symbolic)
     coefficient_column = prepared.coefficient_column
     values, derivs = {}, {}
     for state in prepared.states:
         column = prepared.column(state)
-        alpha = opts.alpha_mu if column == coefficient_column else opts.alpha_T
-        values[state], derivs[state], _ = signals.tvr(column, alpha, opts.tvr_tol)
-    inputs = {s.name: signals.quadratic(prepared.column(s.name), opts.tau_inputs) for s in symbolic.inputs}
-    for name, expr in zip(names, exprs):
-        fn = sp.lambdify(list(symbolic.inputs), expr, modules="numpy")
-        values[name] = np.broadcast_to(np.asarray(fn(*(inputs[s.name] for s in symbolic.inputs)),
-                                                  dtype=np.float64), (signals.n,))
-    lib = _library.polynomial(states=prepared.states, power=tuple(names), degree=degree)
-    expected = _expected_support(symbolic, prepared, names, exprs)
-    reg = regression or SubsetRegression()
+        alpha = options.alpha_mu if column == coefficient_column else options.alpha_T
+        values[state], derivs[state], _ = signals.tvr(column, alpha, options.tvr_tol)
+    symbolic = prepared.law
+    inputs = {s.name: signals.quadratic(prepared.column(s.name), options.tau_inputs) for s in symbolic.inputs}
+    values.update(_feature_values(setup, inputs, signals.n))
     columns = {prepared.column(s) for s in prepared.states} | {prepared.column(s.name) for s in symbolic.inputs}
     rows = signals.observed(columns)
-    result = Discovery(int(app.id), "ok", n_candidates=lib.rates[0].size)
+    lib = setup.library
+    result = Discovery(int(app.id), "ok", n_candidates=lib.rates[0].size, expected=setup.expected)
+    if np.count_nonzero(rows) < max(20, 4 * settings.n_blocks):
+        result.status, result.reason = "failed", f"only {int(np.count_nonzero(rows))} usable samples (need >= 20)"
+        return result, {}
+    variation = []
+    for name in setup.names:
+        f = values[name][rows]
+        rms = float(np.sqrt(np.mean(f * f)))
+        variation.append(float(np.std(f)) / rms if rms > 0 else 0.0)
+    result.variation = min(variation) if variation else float("nan")
+    result.excited = bool(result.variation >= settings.min_variation)
+    reg = regression or SubsetRegression(settings.max_terms, settings.n_blocks, settings.tolerance)
+    data = {}
     for j, state in enumerate(prepared.states):
         Theta = lib.evaluate(values, j)[rows]
+        y = derivs[state][rows]
+        if not np.all(np.isfinite(Theta)) or not np.all(np.isfinite(y)):
+            result.status, result.reason = "failed", f"non-finite library or derivative of {state}"
+            return result, {}
         if isinstance(reg, SubsetRegression):
-            reg.fit(Theta, derivs[state][rows], complexity=[sum(e) for e in lib.rates[j].exponents])
+            reg.fit(Theta, y, complexity=setup.complexity)
+            scan = reg.scan_
         else:
-            reg.fit(Theta, derivs[state][rows])
-        term_names = lib.term_names(j)
-        found = [t for t, on in zip(term_names, reg.support_) if on]
-        result.terms[state] = found
-        result.coefficients[state] = {t: float(c) for t, c, on in zip(term_names, reg.coef_, reg.support_) if on}
+            reg.fit(Theta, y)
+            scan = scan_supports(Theta, y, settings.max_terms, settings.n_blocks) if keep_scans else None
+        names = lib.term_names(j)
+        found = [t for t, on in zip(names, reg.support_) if on]
+        result.own_terms[state] = found
+        result.own_coefficients[state] = {t: float(c) for t, c, on in zip(names, reg.coef_, reg.support_) if on}
         result.condition_number[state] = float(reg.condition_number_)
-    if expected is not None:
-        result.expected = dict(zip(prepared.states, (sorted(e) for e in expected)))
-        result.matches_law = all(set(result.terms[s]) == set(result.expected[s]) for s in prepared.states)
+        tau = correlation_time(y - Theta @ np.asarray(reg.coef_))
+        data[state] = _RateData(scan if keep_scans else _compact(scan), tau)
+    result.terms = {s: list(t) for s, t in result.own_terms.items()}
+    result.coefficients = {s: dict(c) for s, c in result.own_coefficients.items()}
+    result.source = {s: "application" for s in prepared.states}
+    if result.expected is not None:
+        result.own_matches_law = all(set(result.own_terms[s]) == set(result.expected[s]) for s in prepared.states)
+        result.matches_law = result.own_matches_law
+    return result, data
+
+
+def _compact(scan):
+    """The scan without its per-support arrays (what the per-application refit needs)."""
+    if scan is None:
+        return None
+    return type(scan)((), [], [], scan.gram, scan.moment, scan.energy, scan.scale, scan.target_scale, scan.n)
+
+
+def discover(app, law, degree: int = 3, options=None, signals: Signals | None = None,
+             regression: SparseRegression | SubsetRegression | None = None) -> Discovery:
+    """Full-library sparse regression of every state rate of one application (its own
+    selection, ``source == "application"``)."""
+    setup = law if isinstance(law, _Setup) else _setup(law, degree)
+    opts = FitOptions.coerce(options if options is not None else {"alpha_mu": DISCOVERY_ALPHA_MU})
+    settings = DiscoveryOptions(degree=degree)
+    return _scan_application(app, setup, opts, settings, signals, regression, keep_scans=False)[0]
+
+
+@dataclass
+class ProcedureDiscovery:
+    """Discovery over a procedure: ``applications`` (one :class:`Discovery` each, in order),
+    ``structure`` per state (:class:`~.pooling.PooledStructure`, or None without pooling),
+    ``term_names`` per state, ``expected`` (the law's terms per state, or None),
+    ``settings``, ``notes`` (why a state has no pooled structure)."""
+
+    applications: list
+    structure: dict
+    term_names: dict
+    expected: dict | None
+    settings: DiscoveryOptions
+    notes: dict = field(default_factory=dict)
+
+    def __iter__(self):
+        return iter(self.applications)
+
+    def __len__(self):
+        return len(self.applications)
+
+    def found(self, state: str) -> list[str] | None:
+        """Names of the pooled structure's terms of ``state`` (None without one)."""
+        s = self.structure.get(state)
+        if s is None or not s.support:
+            return None
+        return [self.term_names[state][i] for i in s.support]
+
+    @property
+    def matches_law(self) -> bool | None:
+        if self.expected is None or any(self.found(s) is None for s in self.expected):
+            return None
+        return all(set(self.found(s)) == set(self.expected[s]) for s in self.expected)
+
+
+def _chunk(task) -> list:
+    setup, apps, options, settings = task
+    out = []
+    for app in apps:
+        try:
+            d, data = _scan_application(app, setup, options, settings)
+        except UserError:
+            raise
+        except Exception as exc:  # one bad application must not stop the procedure
+            d, data = Discovery(int(app.id), "failed", f"discovery raised {type(exc).__name__}: {exc}"), {}
+        pooled = _in_pool(d, settings)
+        out.append((d, {s: r if pooled else _RateData(_compact(r.scan), r.correlation_time)
+                        for s, r in data.items()}))
+    return out
+
+
+def _in_pool(d: Discovery, settings: DiscoveryOptions) -> bool:
+    if d.status != "ok" or settings.pool == "none":
+        return False
+    return settings.pool == "all" or d.excited
+
+
+class _Collector:
+    """Pools the scans of the pool members as the applications' results arrive."""
+
+    def __init__(self, setup: _Setup, settings: DiscoveryOptions):
+        k = setup.library.rates[0].size if setup.library.rates else 0
+        self.settings = settings
+        self.pools = {s: PooledSelection(k, settings.max_terms, settings.consistency, settings.tolerance,
+                                         settings.n_bootstrap, settings.seed) for s in setup.states}
+        self.found, self.refit = [], []
+
+    def absorb(self, part) -> None:
+        for d, data in part:
+            if _in_pool(d, self.settings):
+                d.in_pool = True
+                for state, r in data.items():
+                    self.pools[state].add(r.scan, d.application)
+                data = {s: _RateData(_compact(r.scan), r.correlation_time) for s, r in data.items()}
+            self.found.append(d)
+            self.refit.append(data)
+
+    def structures(self, complexity) -> tuple[dict, dict]:
+        settings, structure, notes = self.settings, {}, {}
+        if settings.pool == "none":
+            return structure, notes
+        for state, pool in self.pools.items():
+            if pool.n_applications < settings.min_pool:
+                notes[state] = (f"{pool.n_applications} pooled applications (need >= {settings.min_pool}); "
+                                "per-application terms reported")
+                continue
+            chosen = structure[state] = pool.select(complexity)
+            if not chosen.support:
+                notes[state] = (f"no support of up to {settings.max_terms} terms has coefficients that agree "
+                                f"across the {pool.n_applications} pooled applications (consistency >= "
+                                f"{settings.consistency:g}); per-application terms reported")
+        return structure, notes
+
+
+def discover_procedure(procedure, law, degree: int = 3, options=None, settings=None, executor=None,
+                       chunk_size: int = 16) -> ProcedureDiscovery:
+    """Discovery for every application of a procedure (or a list), pooled (module doc).
+
+    ``options``: :class:`~.base.FitOptions` for the smoothing (default: TVR weight
+    :data:`DISCOVERY_ALPHA_MU` for the coefficient); ``settings``: :class:`DiscoveryOptions`
+    (``degree`` overrides its degree); ``executor``: anything with ``map(fn, items)``
+    (chunks of ``chunk_size`` applications; the scans are pooled here as they arrive).
+    """
+    base = {} if settings is None else {f.name: getattr(DiscoveryOptions.coerce(settings), f.name)
+                                        for f in fields(DiscoveryOptions)}
+    settings = DiscoveryOptions(**{**base, "degree": degree})
+    opts = FitOptions.coerce(options if options is not None else {"alpha_mu": DISCOVERY_ALPHA_MU})
+    setup = _setup(law, settings.degree)
+    apps = list(procedure.applications() if hasattr(procedure, "applications") else procedure)
+    collect = _Collector(setup, settings)
+    if executor is None:
+        for app in apps:
+            collect.absorb(_chunk((setup, [app], opts, settings)))
+    else:
+        from ..uq.executor import chunks
+
+        tasks = [(setup, part, opts, settings) for part in chunks(apps, chunk_size)]
+        step = max(1, 4 * int(getattr(executor, "workers", 1) or 1))
+        for i in range(0, len(tasks), step):              # rounds bound the scans held at once
+            for part in executor.map(_chunk, tasks[i:i + step]):
+                collect.absorb(part)
+    structure, notes = collect.structures(setup.complexity)
+    names = {s: setup.library.term_names(j) for j, s in enumerate(setup.states)}
+    result = ProcedureDiscovery(collect.found, structure, names, setup.expected, settings, notes)
+    for d, data in zip(collect.found, collect.refit):
+        _report_structure(d, data, result)
     return result
 
 
-def discover_procedure(procedure, law, degree: int = 3, options=None) -> list[Discovery]:
-    """:func:`discover` for every application of a procedure (or a list), in order."""
-    prepared = prepare(law)
-    apps = procedure.applications() if hasattr(procedure, "applications") else procedure
-    return [discover(app, prepared, degree, options) for app in apps]
+def _report_structure(d: Discovery, data: dict, found: ProcedureDiscovery) -> None:
+    """Terms, coefficients, z and condition of the pooled structure in one application."""
+    if d.status != "ok":
+        return
+    for state, r in data.items():
+        chosen = found.structure.get(state)
+        if chosen is None or not chosen.support or r.scan is None:
+            continue
+        support = np.array(chosen.support)
+        coef, Gs = r.scan.refit(support)
+        xi_n = coef * r.scan.scale[support] / r.scan.target_scale
+        rss = max(r.scan.energy - float(xi_n @ r.scan.moment[support]), 0.0)
+        dof = max(r.scan.n - support.size, 1)
+        cov = rss / dof * r.correlation_time * np.linalg.inv(Gs)
+        se = np.sqrt(np.maximum(np.diag(cov), 0.0)) * r.scan.target_scale / r.scan.scale[support]
+        names = [found.term_names[state][i] for i in support]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = np.where(se > 0, np.abs(coef) / se, np.inf)
+        d.terms[state] = names
+        d.coefficients[state] = {t: float(c) for t, c in zip(names, coef)}
+        d.z[state] = {t: float(v) for t, v in zip(names, z)}
+        d.source[state] = "pooled"
+        evals = np.linalg.eigvalsh(Gs)
+        d.condition_number[state] = float(np.sqrt(evals[-1] / evals[0])) if evals[0] > 0 else float("inf")
+    if d.expected is not None:
+        d.matches_law = all(set(d.terms.get(s, ())) == set(d.expected[s]) for s in d.expected)
 
 
-def discovery_rows(found: list[Discovery]) -> list[dict]:
-    """Flat rows (one per application) for ``discovery.csv``: terms found per state rate."""
+def discovery_rows(found) -> list[dict]:
+    """Flat rows (one per application) for ``discovery.csv``: terms reported per state
+    rate and where they come from, the application's own terms, coefficients and z."""
+    apps = found.applications if isinstance(found, ProcedureDiscovery) else list(found)
     rows = []
-    for d in found:
+    for d in apps:
         row = {"application": d.application, "status": d.status, "reason": d.reason,
-               "n_candidates": d.n_candidates, "matches_law": d.matches_law}
-        for state, terms in d.terms.items():
-            row[f"terms_{state}"] = " + ".join(terms) if terms else "(none)"
+               "n_candidates": d.n_candidates, "variation": d.variation, "excited": d.excited,
+               "in_pool": d.in_pool, "matches_law": d.matches_law, "own_matches_law": d.own_matches_law}
+        for state in d.terms:
+            row[f"terms_{state}"] = " + ".join(d.terms[state]) if d.terms[state] else "(none)"
+            row[f"source_{state}"] = d.source.get(state, "")
             row[f"expected_{state}"] = " + ".join(d.expected[state]) if d.expected else ""
+            own = d.own_terms.get(state, [])
+            row[f"own_terms_{state}"] = " + ".join(own) if own else "(none)"
             row[f"condition_{state}"] = d.condition_number.get(state, np.nan)
+        for state, coefs in d.coefficients.items():
+            for term, value in coefs.items():
+                row[f"coef_{state}[{term}]"] = value
+                row[f"z_{state}[{term}]"] = d.z.get(state, {}).get(term, np.nan)
         rows.append(row)
     names = list(dict.fromkeys(k for r in rows for k in r))
     return [{k: r.get(k, "") for k in names} for r in rows]
+
+
+def structure_rows(found: ProcedureDiscovery) -> list[dict]:
+    """Rows for ``discovery_terms.csv``: per state and library term, whether the pooled
+    structure has it, its bootstrap inclusion frequency, and for the structure's terms
+    the consistency, mean coefficient and coefficient of variation over the pool."""
+    rows = []
+    for state, names in found.term_names.items():
+        chosen: PooledStructure | None = found.structure.get(state)
+        law = set(found.expected[state]) if found.expected else set()
+        for i, term in enumerate(names):
+            row = {"state": state, "term": term, "in_structure": False, "law_term": term in law,
+                   "inclusion": np.nan, "consistency": np.nan, "mean_coefficient": np.nan, "cv": np.nan,
+                   "n_applications": chosen.n_applications if chosen else 0,
+                   "structure_frequency": chosen.frequency if chosen else np.nan,
+                   "note": found.notes.get(state, "")}
+            if chosen is not None:
+                row["inclusion"] = float(chosen.inclusion[i])
+                if i in chosen.support:
+                    j = chosen.support.index(i)
+                    row.update(in_structure=True, consistency=float(chosen.consistency[j]),
+                               mean_coefficient=float(chosen.mean[j]), cv=float(chosen.cv[j]))
+            rows.append(row)
+    return rows

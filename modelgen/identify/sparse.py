@@ -21,9 +21,13 @@ candidate threshold costs a few k x k solves.
 
 from __future__ import annotations
 
+import itertools
+from dataclasses import dataclass
+from functools import lru_cache
+
 import numpy as np
 
-__all__ = ["SparseRegression", "SubsetRegression"]
+__all__ = ["SparseRegression", "SubsetRegression", "SupportScan", "scan_supports", "select_subset", "supports"]
 
 
 def _solve(G: np.ndarray, h: np.ndarray, active: np.ndarray, ridge: float) -> np.ndarray:
@@ -155,6 +159,123 @@ class SparseRegression:
         return np.asarray(Theta, dtype=np.float64) @ np.asarray(self.coef_).T
 
 
+@lru_cache(maxsize=32)
+def supports(k: int, max_terms: int) -> tuple[np.ndarray, ...]:
+    """Every support of 1..``max_terms`` of ``k`` columns: one (n_s, s) int array per size."""
+    return tuple(np.array(list(itertools.combinations(range(k), s)), dtype=np.intp).reshape(-1, s)
+                 for s in range(1, min(max_terms, k) + 1))
+
+
+def _spd_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve stacked small symmetric positive-definite systems ``A x = b`` by Cholesky.
+
+    A (m, s, s), b (m, s) -> x (m, s). The loops run over the (small) size ``s``; every
+    step is vectorised over the ``m`` systems, which for thousands of 2x2..4x4 systems is
+    several times faster than one LAPACK call per system."""
+    m, s = b.shape
+    L = np.zeros_like(A)
+    for j in range(s):
+        d = A[:, j, j] - np.einsum("mk,mk->m", L[:, j, :j], L[:, j, :j])
+        L[:, j, j] = np.sqrt(np.maximum(d, np.finfo(float).tiny))
+        for i in range(j + 1, s):
+            L[:, i, j] = (A[:, i, j] - np.einsum("mk,mk->m", L[:, i, :j], L[:, j, :j])) / L[:, j, j]
+    z = np.empty_like(b)
+    for i in range(s):
+        z[:, i] = (b[:, i] - np.einsum("mk,mk->m", L[:, i, :i], z[:, :i])) / L[:, i, i]
+    x = np.empty_like(b)
+    for i in reversed(range(s)):
+        x[:, i] = (z[:, i] - np.einsum("mk,mk->m", L[:, i + 1:, i], x[:, i + 1:])) / L[:, i, i]
+    return x
+
+
+@dataclass
+class SupportScan:
+    """Every support of up to ``max_terms`` library columns fitted to one target.
+
+    supports: per size s (index s - 1) an (n_s, s) int array of column indices;
+    holdout: per size (n_s,) — the relative hold-out error (first term of eq. 21) averaged
+    over the contiguous blocks; coef: per size (n_s, s) — the least-squares coefficients
+    on all rows, in the units of the target per unit of each ``Theta`` column;
+    gram, moment, energy: the normalised normal equations (X^T X (k, k), X^T y (k,), y^T y)
+    with ``X = Theta / scale`` and the target divided by ``target_scale``; ``n`` rows.
+    """
+
+    supports: tuple
+    holdout: list
+    coef: list
+    gram: np.ndarray
+    moment: np.ndarray
+    energy: float
+    scale: np.ndarray
+    target_scale: float
+    n: int
+
+    def refit(self, support) -> tuple[np.ndarray, np.ndarray]:
+        """Coefficients on ``support`` (physical units) and the normalised Gram block."""
+        S = np.asarray(support, dtype=np.intp)
+        Gs = self.gram[np.ix_(S, S)] + _ridge(self.gram) * np.eye(S.size)
+        xi = np.linalg.solve(Gs, self.moment[S])
+        return xi * self.target_scale / self.scale[S], Gs
+
+
+def _ridge(G: np.ndarray) -> float:
+    """Ridge added to the normalised normal equations so that exactly collinear supports
+    (a held input: its powers equal the constant column) stay solvable; 1e-10 of the
+    mean diagonal, far below any resolvable contribution."""
+    return 1e-10 * float(np.trace(G)) / max(G.shape[0], 1)
+
+
+def scan_supports(Theta, y, max_terms: int = 4, n_blocks: int = 5) -> SupportScan:
+    """Least squares and contiguous-block hold-out error of every support (Gram matrices).
+
+    Columns are normalised by their RMS and the target by its RMS; for block b the fit on
+    the other blocks predicts block b, and ``holdout`` is the mean over blocks of the
+    relative squared error ``||y_b - Theta_b xi^(-b)||^2 / ||y_b||^2``.
+    """
+    Theta = np.asarray(Theta, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    n, k = Theta.shape
+    col = np.sqrt(np.mean(Theta**2, axis=0))
+    col = np.where(col > 0, col, 1.0)
+    X = Theta / col
+    ys = float(np.sqrt(np.mean(y**2))) or 1.0
+    yn = y / ys
+    edges = np.linspace(0, n, n_blocks + 1).astype(int)
+    parts = [(X[a:b].T @ X[a:b], X[a:b].T @ yn[a:b], float(yn[a:b] @ yn[a:b]))
+             for a, b in zip(edges[:-1], edges[1:])]
+    G, h = X.T @ X, X.T @ yn
+    ridge = _ridge(G)
+    sups = supports(k, max_terms)
+    holdout, coef = [], []
+    for S in sups:
+        size = S.shape[1]
+        rows, cols = S[:, :, None], S[:, None, :]
+        eye = ridge * np.eye(size)
+        err = np.zeros(len(S))
+        for Gi, hi, yyi in parts:
+            if yyi <= 0:
+                continue
+            xi = _spd_solve((G - Gi)[rows, cols] + eye, (h - hi)[S])
+            held = yyi - 2.0 * np.einsum("si,si->s", xi, hi[S]) \
+                + np.einsum("si,sij,sj->s", xi, Gi[rows, cols], xi)
+            err += np.maximum(held, 0.0) / yyi
+        holdout.append(err / len(parts))
+        coef.append(_spd_solve(G[rows, cols] + eye, h[S]) * ys / col[S])
+    return SupportScan(sups, holdout, coef, G, h, float(yn @ yn), col, ys, n)
+
+
+def select_subset(holdout, sups, complexity, tolerance: float) -> tuple[int, int]:
+    """(size index, row) of the support chosen by the per-application rule of
+    :class:`SubsetRegression` from a scan's hold-out errors."""
+    scores = np.array([float(np.nanmin(e)) for e in holdout])
+    limit = np.min(scores) * (1.0 + tolerance) + 1e-15
+    pick = int(np.flatnonzero(scores <= limit)[0])
+    err = holdout[pick]
+    near = np.flatnonzero(err <= limit)
+    order = np.lexsort((err[near], complexity[sups[pick][near]].sum(axis=1)))
+    return pick, int(near[order[0]])
+
+
 class SubsetRegression:
     """Best-subset sparse regression for discovery with full libraries (fit/predict).
 
@@ -173,7 +294,8 @@ class SubsetRegression:
 
     Learned attributes as :class:`SparseRegression`: ``coef_`` (k,), ``support_``,
     ``score_`` (the chosen support's hold-out error), ``scores_`` (best score per size,
-    index 0 = size 1), ``condition_number_`` (of the normalised columns of the support).
+    index 0 = size 1), ``condition_number_`` (of the normalised columns of the support),
+    ``scan_`` (the :class:`SupportScan` of every support, which pooled discovery reuses).
     """
 
     def __init__(self, max_terms: int = 4, n_blocks: int = 5, tolerance: float = 0.1):
@@ -183,51 +305,20 @@ class SubsetRegression:
 
     def fit(self, Theta, y, complexity=None) -> SubsetRegression:
         """``Theta`` (n, k), ``y`` (n,); ``complexity`` (k,) per-term weights (default 0)."""
-        import itertools
-
         Theta = np.asarray(Theta, dtype=np.float64)
-        y = np.asarray(y, dtype=np.float64)
-        n, k = Theta.shape
-        col = np.sqrt(np.mean(Theta**2, axis=0))
-        col = np.where(col > 0, col, 1.0)
-        X = Theta / col
-        ys = float(np.sqrt(np.mean(y**2))) or 1.0
-        yn = y / ys
-        edges = np.linspace(0, n, self.n_blocks + 1).astype(int)
-        parts = [(X[a:b].T @ X[a:b], X[a:b].T @ yn[a:b], float(yn[a:b] @ yn[a:b]))
-                 for a, b in zip(edges[:-1], edges[1:])]
-        G, h = X.T @ X, X.T @ yn
+        k = Theta.shape[1]
+        scan = scan_supports(Theta, y, self.max_terms, self.n_blocks)
         weight = np.zeros(k) if complexity is None else np.asarray(complexity, dtype=np.float64)
-        candidates = []
-        best = []
-        for size in range(1, min(self.max_terms, k) + 1):
-            S = np.array(list(itertools.combinations(range(k), size)))
-            err = np.zeros(len(S))
-            for Gi, hi, yyi in parts:
-                A = (G - Gi)[S[:, :, None], S[:, None, :]] + 1e-12 * np.eye(size)
-                xi = np.linalg.solve(A, (h - hi)[S][..., None])[..., 0]
-                held = yyi - 2.0 * np.einsum("si,si->s", xi, hi[S]) \
-                    + np.einsum("si,sij,sj->s", xi, Gi[S[:, :, None], S[:, None, :]], xi)
-                err += np.maximum(held, 0.0) / yyi if yyi > 0 else 0.0
-            err /= len(parts)
-            j = int(np.nanargmin(err))
-            best.append((float(err[j]), S[j]))
-            candidates.append((S, err))
-        scores = np.array([b[0] for b in best])
-        limit = np.min(scores) * (1.0 + self.tolerance) + 1e-15
-        pick = int(np.flatnonzero(scores <= limit)[0])
-        S, err = candidates[pick]
-        near = np.flatnonzero(err <= limit)
-        order = np.lexsort((err[near], weight[S[near]].sum(axis=1)))
-        support = S[near[order[0]]]
-        best[pick] = (float(err[near[order[0]]]), support)
+        pick, row = select_subset(scan.holdout, scan.supports, weight, self.tolerance)
+        support = scan.supports[pick][row]
         xi = np.zeros(k)
-        Gs = G[np.ix_(support, support)]
-        xi[support] = np.linalg.solve(Gs, h[support])
-        self.coef_ = xi * ys / col
-        self.support_ = self.coef_ != 0
-        self.score_ = best[pick][0]
-        self.scores_ = scores
+        xi[support], Gs = scan.refit(support)
+        self.coef_ = xi
+        self.support_ = np.zeros(k, dtype=bool)
+        self.support_[support] = True
+        self.score_ = float(scan.holdout[pick][row])
+        self.scores_ = np.array([float(np.nanmin(e)) for e in scan.holdout])
+        self.scan_ = scan
         evals = np.linalg.eigvalsh(Gs)
         self.condition_number_ = float(np.sqrt(evals[-1] / evals[0])) if evals[0] > 0 else float("inf")
         return self
