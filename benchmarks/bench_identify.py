@@ -14,7 +14,8 @@ the truth, per-application true parameters):
    each with their ratio (bars: output error no worse on clean, better with 3x noise;
    <= 0.2 s per application).
 3. Discovery on the stop brakings of the default procedure: share of applications whose
-   full-library (20 terms) sparse regression returns exactly the law's terms (bar: 90 %).
+   full-library (20 terms) sparse regression reports exactly the law's terms (bar: 90 %;
+   ``benchmarks/bench_discovery.py``, which also measures its robustness).
 
 Usage (from the repository root)::
 
@@ -32,7 +33,6 @@ import numpy as np
 
 from modelgen import registry
 from modelgen.data import Application, synth
-from modelgen.identify.discovery import discover
 from modelgen.identify.fit import estimate, fit_application, prepare
 from modelgen.paths import models_dir
 
@@ -126,21 +126,16 @@ def output_error(n: int, seed: int) -> None:
 
 
 def discovery(n: int, seed: int) -> None:
-    law = registry.model("hoffmann_ostermeyer").law
-    for model_error in (False, True):
-        proc = synth.generate(None, seed=seed + 2, model_error_on=model_error)   # the default procedure
-        stops = np.flatnonzero(proc.per_application["type"] == "stop")[:n]
-        apps = applications(proc)
-        t0 = time.perf_counter()
-        found = [discover(apps[i], law) for i in stops]
-        per_app = (time.perf_counter() - t0) / max(len(stops), 1)
-        share = np.mean([d.matches_law for d in found])
-        label = "with the model-error process (patch dynamics the law does not contain)" if model_error else \
-            "default sensor noise, model-error process off"
-        verdict = "" if model_error else (" (bar 90 %) " + ("PASS" if share >= 0.9 else "FAIL"))
-        print(f"discovery on the stop brakings of the default procedure, {label}: {found[0].n_candidates} "
-              f"candidate terms per rate, law's terms recovered in {100 * share:.0f} % of {len(stops)} "
-              f"applications ({per_app:.2f} s/application){verdict}")
+    """Discovery on the default procedure (model-error process on and off): the full
+    benchmark with its robustness checks is ``benchmarks/bench_discovery.py``."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from bench_discovery import run
+
+    with tempfile.TemporaryDirectory() as tmp:
+        for model_error in (True, False):
+            run(seed, model_error, [], 0, Path(tmp), robust=False)
 
 
 def main():

@@ -1,9 +1,12 @@
 """Discovery (the paper's DDM, eq. 21): full-library sparse regression recovers the
-Ostermeyer structure on stop brakings; `modelgen fit --discover` reports it per application."""
+Ostermeyer structure on stop brakings, per application on clean data and pooled over the
+applications where a modulation the law does not contain defeats single applications;
+`modelgen fit --discover` reports it per application and per term."""
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 
 import numpy as np
 import pytest
@@ -11,7 +14,8 @@ import pytest
 from lawdata import law_procedure, write_procedure
 from modelgen import registry
 from modelgen.cli import main
-from modelgen.identify.discovery import discover, features_of
+from modelgen.errors import UserError
+from modelgen.identify.discovery import DiscoveryOptions, discover, discover_procedure, features_of, structure_rows
 
 TRIBOMETER = {"alpha": 1e-4, "beta": 3000.0, "gamma": 10.7, "delta": 0.08, "epsilon": 0.04, "T0": 110.0}
 
@@ -42,13 +46,67 @@ def test_stop_brakings_reveal_the_ostermeyer_structure(stops):
     assert c["T_p"] < 0 and c["r"] > 0 and c["1"] > 0       # -delta, delta*epsilon, delta*T0
 
 
+@pytest.fixture(scope="module")
+def modulated(stops):
+    """The stop brakings with the coefficient modulated by a slow cycle of 0.5 % (periods
+    15-40 s, random phase per application) that the law does not contain."""
+    rng = np.random.default_rng(0)
+    out = []
+    for a in stops:
+        t = a.time - a.time[0]
+        cycle = 0.005 * rng.uniform(0.5, 1.5) * np.sin(2 * np.pi * t / rng.uniform(15, 40) + rng.uniform(0, 2 * np.pi))
+        out.append(dataclasses.replace(a, mu=a.mu * (1.0 + cycle)))
+    return out
+
+
+def test_pooling_recovers_the_law_where_single_applications_cannot(modulated):
+    law = registry.model("hoffmann_ostermeyer").law
+    found = discover_procedure(modulated, law)
+    assert np.mean([d.own_matches_law for d in found]) <= 0.5      # measured 0.2: the cycle defeats one record
+    assert found.matches_law and all(d.matches_law and d.in_pool for d in found)
+    assert found.found("mu") == ["mu", "T_p", "mu*r"] and found.found("T_p") == ["1", "T_p", "r"]
+    rows = {(r["state"], r["term"]): r for r in structure_rows(found)}
+    # the law's coefficients agree across applications (measured |mean|/sd 7.7-9.5); in bootstrap
+    # resamples of only ten applications higher-degree look-alikes (mu^2, mu*T_p) compete,
+    # but the swap of mu*r for r that defeats single records is gone
+    law_terms = [rows[("mu", t)] for t in ("mu", "T_p", "mu*r")]
+    assert all(r["consistency"] >= 5 and r["inclusion"] >= 0.3 for r in law_terms)
+    assert rows[("mu", "r")]["inclusion"] <= 0.2 and rows[("mu", "1")]["inclusion"] <= 0.2
+    assert all(rows[("T_p", t)]["inclusion"] == 1.0 for t in ("1", "T_p", "r"))
+    d = found.applications[0]
+    assert d.source == {"mu": "pooled", "T_p": "pooled"}
+    assert d.coefficients["mu"]["mu*r"] < 0 < d.coefficients["mu"]["T_p"] and min(d.z["mu"].values()) > 2
+
+
+def test_discovery_options_are_checked():
+    with pytest.raises(UserError, match="pool must be one of"):
+        DiscoveryOptions(pool="blocks")
+    with pytest.raises(UserError, match="unknown discovery option 'poool'"):
+        DiscoveryOptions.coerce({"poool": "all"})
+    with pytest.raises(UserError, match="consistency must be a finite number"):
+        DiscoveryOptions(consistency=float("nan"))
+
+
 def test_fit_discover_writes_terms_per_application(stops, tmp_path):
+    held, _ = law_procedure("hoffmann_ostermeyer", "steps", n_apps=1, seed=5, duration=40.0, speeds=(6.0,),
+                            nominal=TRIBOMETER)
+    apps = stops[:6] + [dataclasses.replace(held[0], id=7, time=held[0].time + 1000.0)]
     data = tmp_path / "stops.parquet"
-    write_procedure(stops[:3], data)
+    write_procedure(apps, data)
     assert main(["fit", "--data", str(data), "--model", "hoffmann_ostermeyer", "--out", str(tmp_path),
                  "--discover"]) == 0
     with open(tmp_path / "discovery.csv") as fh:
         rows = list(csv.DictReader(fh))
-    assert [int(r["application"]) for r in rows] == [1, 2, 3]
-    assert {"terms_mu", "terms_T_p", "expected_mu", "matches_law", "n_candidates"} <= set(rows[0])
-    assert all(r["n_candidates"] == "20" for r in rows)
+    assert [int(r["application"]) for r in rows] == list(range(1, 8))
+    assert {"terms_mu", "terms_T_p", "own_terms_mu", "expected_mu", "matches_law", "n_candidates", "source_mu",
+            "coef_mu[mu*r]", "z_T_p[r]"} <= set(rows[0])
+    assert all(r["n_candidates"] == "20" and r["terms_mu"] == "mu + T_p + mu*r" for r in rows)
+    assert [r["in_pool"] for r in rows] == ["True"] * 6 + ["False"]       # the held speed is not pooled
+    assert rows[-1]["excited"] == "False" and float(rows[-1]["variation"]) < 0.2 < float(rows[0]["variation"])
+    with open(tmp_path / "discovery_terms.csv") as fh:
+        terms = list(csv.DictReader(fh))
+    assert len(terms) == 40
+    assert {r["term"] for r in terms if r["in_structure"] == "True"} == {"mu", "T_p", "mu*r", "1", "r"}
+    assert main(["fit", "--out", str(tmp_path), "--discover", "--discover-pool", "blocks"]) == 2
+    alone = discover_procedure(stops[:3], registry.model("hoffmann_ostermeyer").law, settings={"pool": "none"})
+    assert alone.structure == {} and all(d.source == {"mu": "application", "T_p": "application"} for d in alone)

@@ -26,15 +26,20 @@ TVR_WEIGHT = click.FloatRange(1e-12, 1e6)
 @click.option("--strategy", type=click.Choice(["auto", "equation-error", "algebraic", "output-error"]),
               default="auto", show_default=True, help="Identification strategy (auto: from the law and the data).")
 @click.option("--discover", is_flag=True,
-              help="Also run full-library sparse regression per application; writes OUT/discovery.csv.")
+              help="Also discover the law's structure by full-library sparse regression; writes "
+                   "OUT/discovery.csv (per application) and OUT/discovery_terms.csv (per term).")
 @click.option("--discover-degree", type=click.IntRange(1, 4), default=3, show_default=True,
               help="Total degree of the discovery library (3: 20 terms for two states and one input feature).")
+@click.option("--discover-pool", type=click.Choice(["excited", "all", "none"]), default="excited",
+              show_default=True,
+              help="Applications the structure is selected from jointly: those whose inputs vary (excited), "
+                   "all, or none (each application alone).")
 @click.option("--alpha-mu", type=TVR_WEIGHT, default=None, help="TVR weight for the COF, s^2 (1e-12..1e6).")
 @click.option("--alpha-T", "alpha_T", type=TVR_WEIGHT, default=None,
               help="TVR weight for the temperature, s^2 (1e-12..1e6).")
 @reader_options
-def command(data, model, out, columns, jobs, refine, strategy, discover, discover_degree, alpha_mu, alpha_T, contact,
-            max_gap, force_offset):
+def command(data, model, out, columns, jobs, refine, strategy, discover, discover_degree, discover_pool, alpha_mu,
+            alpha_T, contact, max_gap, force_offset):
     """Fit the friction law of MODEL to each application; write OUT/parameters.csv.
 
     One row per application: the strategy, the law parameters (tribometer units) and
@@ -43,8 +48,11 @@ def command(data, model, out, columns, jobs, refine, strategy, discover, discove
     (samples trimmed outside the loaded phase, bridged, force offset). Applications the
     reader rejected are kept with their reason. When every application failed,
     parameters.csv is still written and the command exits with status 2 and one line.
-    With --discover, OUT/discovery.csv lists the terms full-library sparse regression
-    finds per application.
+    With --discover, full-library sparse regression selects the terms of every state rate
+    jointly over the applications whose inputs vary (each application keeps its own
+    coefficients); OUT/discovery.csv lists per application the terms, coefficients, z
+    values and the application's own selection, OUT/discovery_terms.csv the bootstrap
+    inclusion and consistency per term.
     """
     import math
 
@@ -70,11 +78,14 @@ def command(data, model, out, columns, jobs, refine, strategy, discover, discove
     workers = opt.usable_cpus() if jobs == 0 else jobs
     if workers == 1:
         fits = fit_procedure(procedure, prepared, options=FitOptions(**options))
+        found = _discover(procedure, law, discover_degree, discover_pool, options, None) if discover else None
     else:
         from ..uq.executor import ProcessExecutor
 
         with ProcessExecutor(workers) as executor:
             fits = fit_procedure(procedure, prepared, executor=executor, options=FitOptions(**options))
+            found = _discover(procedure, law, discover_degree, discover_pool, options, executor) if discover \
+                else None
     target = out_dir / "parameters.csv"
     _write_csv(target, parameter_rows(fits), ["application", "law", "status", "strategy", "reason"])
     counts = {s: sum(f.status == s for f in fits) for s in ("ok", "non-identifiable", "failed")}
@@ -87,14 +98,42 @@ def command(data, model, out, columns, jobs, refine, strategy, discover, discove
     click.echo(f"fitted {law.name} to {len(fits)} applications by {', '.join(used) or 'no strategy'} "
                f"({counts['ok']} ok, {counts['non-identifiable']} non-identifiable, {counts['failed']} failed)"
                f" -> {target}")
-    if discover:
-        from ..identify.discovery import discover_procedure, discovery_rows
+    if found is not None:
+        _report_discovery(found, out_dir)
 
-        rows = discovery_rows(discover_procedure(procedure, law, degree=discover_degree))
-        _write_csv(out_dir / "discovery.csv", rows, ["application", "status"])
-        agree = sum(1 for r in rows if r.get("matches_law") is True)
-        click.echo(f"discovery: {agree} of {len(rows)} applications recover the law's terms -> "
-                   f"{out_dir / 'discovery.csv'}")
+
+def _discover(procedure, law, degree, pool, fit_options, executor):
+    """Discovery with the fit's TVR weights where given (else the coefficient at the
+    discovery default, DISCOVERY_ALPHA_MU)."""
+    from ..identify.discovery import DISCOVERY_ALPHA_MU, discover_procedure
+
+    options = {"alpha_mu": DISCOVERY_ALPHA_MU}
+    options.update({k: v for k, v in fit_options.items() if k in ("alpha_mu", "alpha_T")})
+    return discover_procedure(procedure, law, degree=degree, options=options, settings={"pool": pool},
+                              executor=executor)
+
+
+def _report_discovery(found, out_dir) -> None:
+    from ..identify.discovery import discovery_rows, structure_rows
+
+    rows = discovery_rows(found)
+    _write_csv(out_dir / "discovery.csv", rows, ["application", "status"])
+    _write_csv(out_dir / "discovery_terms.csv", structure_rows(found), ["state", "term"])
+    own = sum(1 for d in found if d.own_matches_law)
+    pooled = {s: found.found(s) for s in found.term_names}
+    if pooled and all(t is not None for t in pooled.values()):
+        n = max(st.n_applications for st in found.structure.values())
+        terms = "; ".join(f"{s}' ~ {' + '.join(t)}" for s, t in pooled.items())
+        verdict = {True: "the law's terms", False: "not the law's terms", None: "no law terms to compare"}[
+            found.matches_law]
+        click.echo(f"discovery: structure selected from {n} applications with varying inputs: {terms} "
+                   f"({verdict}); alone, {own} of {len(rows)} applications give the law's terms -> "
+                   f"{out_dir / 'discovery.csv'}, {out_dir / 'discovery_terms.csv'}")
+    else:
+        agree = sum(1 for d in found if d.matches_law)
+        why = "; ".join(f"{s}: {n}" for s, n in found.notes.items())
+        click.echo(f"discovery: {agree} of {len(rows)} applications recover the law's terms"
+                   f"{' (' + why + ')' if why else ''} -> {out_dir / 'discovery.csv'}")
 
 
 def _write_csv(target, rows, default_fields):

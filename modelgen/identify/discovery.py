@@ -46,8 +46,9 @@ from .gauss_newton import correlation_time
 from .pooling import PooledSelection, PooledStructure
 from .sparse import SparseRegression, SubsetRegression, scan_supports
 
-__all__ = ["Discovery", "DiscoveryOptions", "ProcedureDiscovery", "discover", "discover_procedure",
-           "discovery_rows", "features_of", "structure_rows"]
+__all__ = ["Discovery", "DiscoveryOptions", "DiscoverySetup", "ProcedureDiscovery", "RateScan", "discover",
+           "discover_procedure", "discovery_rows", "features_of", "prepare_discovery", "scan_application",
+           "structure_rows"]
 
 #: TVR weight (s^2) of the coefficient column when no options are given
 DISCOVERY_ALPHA_MU = 0.001
@@ -205,8 +206,10 @@ class Discovery:
 
 
 @dataclass
-class _Setup:
-    """What discovery needs from a law, derived once (picklable)."""
+class DiscoverySetup:
+    """What discovery needs from a law, derived once (picklable): the prepared law, the
+    input features (names, sympy expressions), the polynomial library, the law's own terms
+    per state (or None) and the total degree of every library term."""
 
     prepared: object
     names: list
@@ -220,13 +223,14 @@ class _Setup:
         return self.prepared.states
 
 
-def _setup(law, degree: int) -> _Setup:
+def prepare_discovery(law, degree: int = 3) -> DiscoverySetup:
+    """:class:`DiscoverySetup` of a ``FrictionLaw`` (or prepared law) for a library of ``degree``."""
     prepared = prepare(law)
     names, exprs = features_of(prepared.law)
     lib = _library.polynomial(states=prepared.states, power=tuple(names), degree=degree)
     expected = _expected_support(prepared.law, prepared, names, exprs)
     complexity = np.array([sum(e) for e in lib.rates[0].exponents], dtype=np.float64) if lib.rates else np.zeros(0)
-    return _Setup(prepared, names, exprs, lib,
+    return DiscoverySetup(prepared, names, exprs, lib,
                   dict(zip(prepared.states, (sorted(e) for e in expected))) if expected is not None else None,
                   complexity)
 
@@ -234,7 +238,7 @@ def _setup(law, degree: int) -> _Setup:
 _FEATURE_FUNCTIONS: dict = {}
 
 
-def _feature_values(setup: _Setup, inputs: dict, n: int) -> dict:
+def _feature_values(setup: DiscoverySetup, inputs: dict, n: int) -> dict:
     symbols = list(setup.prepared.law.inputs)
     out = {}
     for name, expr in zip(setup.names, setup.exprs):
@@ -248,17 +252,21 @@ def _feature_values(setup: _Setup, inputs: dict, n: int) -> dict:
 
 
 @dataclass
-class _RateData:
-    """One rate of one application: the scan (pool members only, dropped after pooling)
-    and what the per-application refit on the pooled support needs."""
+class RateScan:
+    """One rate of one application: the :class:`~.sparse.SupportScan` (for pooling; its
+    per-support arrays are dropped once pooled) and the correlation time (samples) of the
+    residual of the application's own selection, which inflates the standard errors."""
 
     scan: object
     correlation_time: float
 
 
-def _scan_application(app, setup: _Setup, options: FitOptions, settings: DiscoveryOptions,
-                      signals: Signals | None = None, regression=None, keep_scans: bool = True):
-    """Own selection of every rate of one application -> (Discovery, {state: _RateData})."""
+def scan_application(app, setup: DiscoverySetup, options=None, settings=None, signals: Signals | None = None,
+                     regression=None, keep_scans: bool = True):
+    """Own selection of every rate of one application -> (:class:`Discovery`, {state:
+    :class:`RateScan`}); the scans of every support feed :class:`~.pooling.PooledSelection`."""
+    options = FitOptions.coerce(options if options is not None else {"alpha_mu": DISCOVERY_ALPHA_MU})
+    settings = DiscoveryOptions.coerce(settings)
     prepared = setup.prepared
     if getattr(app, "status", "ok") != "ok":
         return Discovery(int(app.id), "failed", getattr(app, "reason", "") or "failed in reading"), {}
@@ -310,7 +318,7 @@ def _scan_application(app, setup: _Setup, options: FitOptions, settings: Discove
         result.own_coefficients[state] = {t: float(c) for t, c, on in zip(names, reg.coef_, reg.support_) if on}
         result.condition_number[state] = float(reg.condition_number_)
         tau = correlation_time(y - Theta @ np.asarray(reg.coef_))
-        data[state] = _RateData(scan if keep_scans else _compact(scan), tau)
+        data[state] = RateScan(scan if keep_scans else _compact(scan), tau)
     result.terms = {s: list(t) for s, t in result.own_terms.items()}
     result.coefficients = {s: dict(c) for s, c in result.own_coefficients.items()}
     result.source = {s: "application" for s in prepared.states}
@@ -331,10 +339,10 @@ def discover(app, law, degree: int = 3, options=None, signals: Signals | None = 
              regression: SparseRegression | SubsetRegression | None = None) -> Discovery:
     """Full-library sparse regression of every state rate of one application (its own
     selection, ``source == "application"``)."""
-    setup = law if isinstance(law, _Setup) else _setup(law, degree)
+    setup = law if isinstance(law, DiscoverySetup) else prepare_discovery(law, degree)
     opts = FitOptions.coerce(options if options is not None else {"alpha_mu": DISCOVERY_ALPHA_MU})
     settings = DiscoveryOptions(degree=degree)
-    return _scan_application(app, setup, opts, settings, signals, regression, keep_scans=False)[0]
+    return scan_application(app, setup, opts, settings, signals, regression, keep_scans=False)[0]
 
 
 @dataclass
@@ -376,13 +384,13 @@ def _chunk(task) -> list:
     out = []
     for app in apps:
         try:
-            d, data = _scan_application(app, setup, options, settings)
+            d, data = scan_application(app, setup, options, settings)
         except UserError:
             raise
         except Exception as exc:  # one bad application must not stop the procedure
             d, data = Discovery(int(app.id), "failed", f"discovery raised {type(exc).__name__}: {exc}"), {}
         pooled = _in_pool(d, settings)
-        out.append((d, {s: r if pooled else _RateData(_compact(r.scan), r.correlation_time)
+        out.append((d, {s: r if pooled else RateScan(_compact(r.scan), r.correlation_time)
                         for s, r in data.items()}))
     return out
 
@@ -396,7 +404,7 @@ def _in_pool(d: Discovery, settings: DiscoveryOptions) -> bool:
 class _Collector:
     """Pools the scans of the pool members as the applications' results arrive."""
 
-    def __init__(self, setup: _Setup, settings: DiscoveryOptions):
+    def __init__(self, setup: DiscoverySetup, settings: DiscoveryOptions):
         k = setup.library.rates[0].size if setup.library.rates else 0
         self.settings = settings
         self.pools = {s: PooledSelection(k, settings.max_terms, settings.consistency, settings.tolerance,
@@ -409,7 +417,7 @@ class _Collector:
                 d.in_pool = True
                 for state, r in data.items():
                     self.pools[state].add(r.scan, d.application)
-                data = {s: _RateData(_compact(r.scan), r.correlation_time) for s, r in data.items()}
+                data = {s: RateScan(_compact(r.scan), r.correlation_time) for s, r in data.items()}
             self.found.append(d)
             self.refit.append(data)
 
@@ -443,7 +451,7 @@ def discover_procedure(procedure, law, degree: int = 3, options=None, settings=N
                                         for f in fields(DiscoveryOptions)}
     settings = DiscoveryOptions(**{**base, "degree": degree})
     opts = FitOptions.coerce(options if options is not None else {"alpha_mu": DISCOVERY_ALPHA_MU})
-    setup = _setup(law, settings.degree)
+    setup = prepare_discovery(law, settings.degree)
     apps = list(procedure.applications() if hasattr(procedure, "applications") else procedure)
     collect = _Collector(setup, settings)
     if executor is None:
