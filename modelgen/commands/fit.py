@@ -34,12 +34,15 @@ TVR_WEIGHT = click.FloatRange(1e-12, 1e6)
               show_default=True,
               help="Applications the structure is selected from jointly: those whose inputs vary (excited), "
                    "all, or none (each application alone).")
+@click.option("--discover-consistency", type=click.FloatRange(0.0, 1e6), default=3.0, show_default=True,
+              help="Smallest |mean| / standard deviation across the pooled applications of every coefficient "
+                   "of the structure (3: each scatters by less than a third of its mean).")
 @click.option("--alpha-mu", type=TVR_WEIGHT, default=None, help="TVR weight for the COF, s^2 (1e-12..1e6).")
 @click.option("--alpha-T", "alpha_T", type=TVR_WEIGHT, default=None,
               help="TVR weight for the temperature, s^2 (1e-12..1e6).")
 @reader_options
-def command(data, model, out, columns, jobs, refine, strategy, discover, discover_degree, discover_pool, alpha_mu,
-            alpha_T, contact, max_gap, force_offset):
+def command(data, model, out, columns, jobs, refine, strategy, discover, discover_degree, discover_pool,
+            discover_consistency, alpha_mu, alpha_T, contact, max_gap, force_offset):
     """Fit the friction law of MODEL to each application; write OUT/parameters.csv.
 
     One row per application: the strategy, the law parameters (tribometer units) and
@@ -69,6 +72,11 @@ def command(data, model, out, columns, jobs, refine, strategy, discover, discove
             options[name] = value
     column_map = parse_column_mapping(columns)
     reading = read_options(contact, max_gap, force_offset)
+    settings = {"pool": discover_pool, "consistency": discover_consistency}
+    if discover:
+        from ..identify.discovery import DiscoveryOptions
+
+        DiscoveryOptions(degree=discover_degree, **settings)   # bad settings fail before any work
     out_dir = opt.writable_folder(out)  # before any work
     model_obj = load_model(model)
     law = model_obj.symbolic.friction_law
@@ -76,16 +84,18 @@ def command(data, model, out, columns, jobs, refine, strategy, discover, discove
     procedure.require_usable()
     prepared = prepare(law)
     workers = opt.usable_cpus() if jobs == 0 else jobs
+    found = None
     if workers == 1:
         fits = fit_procedure(procedure, prepared, options=FitOptions(**options))
-        found = _discover(procedure, law, discover_degree, discover_pool, options, None) if discover else None
+        if discover:
+            found = _discover(procedure, law, discover_degree, settings, options, None)
     else:
         from ..uq.executor import ProcessExecutor
 
         with ProcessExecutor(workers) as executor:
             fits = fit_procedure(procedure, prepared, executor=executor, options=FitOptions(**options))
-            found = _discover(procedure, law, discover_degree, discover_pool, options, executor) if discover \
-                else None
+            if discover:
+                found = _discover(procedure, law, discover_degree, settings, options, executor)
     target = out_dir / "parameters.csv"
     _write_csv(target, parameter_rows(fits), ["application", "law", "status", "strategy", "reason"])
     counts = {s: sum(f.status == s for f in fits) for s in ("ok", "non-identifiable", "failed")}
@@ -102,15 +112,14 @@ def command(data, model, out, columns, jobs, refine, strategy, discover, discove
         _report_discovery(found, out_dir)
 
 
-def _discover(procedure, law, degree, pool, fit_options, executor):
+def _discover(procedure, law, degree, settings, fit_options, executor):
     """Discovery with the fit's TVR weights where given (else the coefficient at the
     discovery default, DISCOVERY_ALPHA_MU)."""
     from ..identify.discovery import DISCOVERY_ALPHA_MU, discover_procedure
 
     options = {"alpha_mu": DISCOVERY_ALPHA_MU}
     options.update({k: v for k, v in fit_options.items() if k in ("alpha_mu", "alpha_T")})
-    return discover_procedure(procedure, law, degree=degree, options=options, settings={"pool": pool},
-                              executor=executor)
+    return discover_procedure(procedure, law, degree=degree, options=options, settings=settings, executor=executor)
 
 
 def _report_discovery(found, out_dir) -> None:
@@ -123,7 +132,8 @@ def _report_discovery(found, out_dir) -> None:
     pooled = {s: found.found(s) for s in found.term_names}
     if pooled and all(t is not None for t in pooled.values()):
         n = max(st.n_applications for st in found.structure.values())
-        terms = "; ".join(f"{s}' ~ {' + '.join(t)}" for s, t in pooled.items())
+        terms = "; ".join(f"{s}' ~ {' + '.join(t)} (bootstrap {found.structure[s].frequency:.2f})"
+                          for s, t in pooled.items())
         verdict = {True: "the law's terms", False: "not the law's terms", None: "no law terms to compare"}[
             found.matches_law]
         click.echo(f"discovery: structure selected from {n} applications with varying inputs: {terms} "
