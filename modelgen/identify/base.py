@@ -65,16 +65,22 @@ class FitOptions:
 
     @classmethod
     def coerce(cls, options) -> FitOptions:
-        if options is None:
-            return cls()
-        if isinstance(options, cls):
-            return options
-        from modelgen.errors import UserError
+        return coerce_options(cls, options, "fit option")
 
-        unknown = set(options) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise UserError(f"unknown fit option {sorted(unknown)[0]!r}")
-        return cls(**options)
+
+def coerce_options(cls, options, kind: str):
+    """``options`` as an instance of the dataclass ``cls``: None gives the defaults, an
+    instance passes, a mapping is checked for unknown keys (a one-line error naming ``kind``)."""
+    if options is None:
+        return cls()
+    if isinstance(options, cls):
+        return options
+    from modelgen.errors import UserError
+
+    unknown = set(options) - set(cls.__dataclass_fields__)
+    if unknown:
+        raise UserError(f"unknown {kind} {sorted(unknown)[0]!r}")
+    return cls(**options)
 
 
 @dataclass

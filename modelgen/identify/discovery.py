@@ -41,7 +41,7 @@ import sympy as sp
 
 from ..errors import UserError
 from . import library as _library
-from .base import FitOptions, Signals, prepare
+from .base import FitOptions, Signals, coerce_options, prepare
 from .gauss_newton import correlation_time
 from .pooling import PooledSelection, PooledStructure
 from .sparse import SparseRegression, SubsetRegression, scan_supports
@@ -99,16 +99,7 @@ class DiscoveryOptions:
 
     @classmethod
     def coerce(cls, options) -> DiscoveryOptions:
-        if options is None:
-            return cls()
-        if isinstance(options, cls):
-            return options
-        from modelgen.errors import UserError
-
-        unknown = set(options) - {f.name for f in fields(cls)}
-        if unknown:
-            raise UserError(f"unknown discovery option {sorted(unknown)[0]!r}")
-        return cls(**options)
+        return coerce_options(cls, options, "discovery option")
 
 
 def features_of(law) -> tuple[list[str], list]:
