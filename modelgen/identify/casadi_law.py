@@ -167,41 +167,35 @@ class CasadiLaw:
         """
         key = ("residual", n)
         if key not in self._cache:
-            p = ca.MX.sym("p", self.n_p)
-            z = ca.MX.sym("z", len(self.free_states))
-            xm = ca.MX.sym("xm", len(self.measured_states))
-            U = ca.MX.sym("U", self.n_u, n)
+            p, z, xm, U, dt, X, H = self._trajectory(n)
             Y = ca.MX.sym("Y", len(self.outputs), n)
             W = ca.MX.sym("W", len(self.outputs), n)
-            dt = ca.MX.sym("dt")
-            x0 = self._initial(p, z, xm, U[:, 0])
-            if self.n_x:
-                acc = self._step().mapaccum("trajectory", n - 1)
-                X = ca.horzcat(x0, acc(x0, ca.vertcat(U[:, :-1], U[:, 1:]), p, dt))
-            else:
-                X = ca.MX(0, n)
-            H = self.output.map(n)(X, U, p)
             r = ca.vec((H - Y) * W)
             theta = ca.vertcat(p, z)
             self._cache[key] = ca.Function("residual", [p, z, xm, U, Y, W, dt], [r, ca.jacobian(r, theta)])
         return self._cache[key]
 
+    def _trajectory(self, n: int):
+        """Symbols ``p, z, xm, U, dt`` and the graph of the states ``X`` (n_x, n) and outputs
+        ``H`` (n_out, n) over ``n`` samples (RK4 steps unrolled with ``mapaccum``)."""
+        p = ca.MX.sym("p", self.n_p)
+        z = ca.MX.sym("z", len(self.free_states))
+        xm = ca.MX.sym("xm", len(self.measured_states))
+        U = ca.MX.sym("U", self.n_u, n)
+        dt = ca.MX.sym("dt")
+        x0 = self._initial(p, z, xm, U[:, 0])
+        if self.n_x:
+            acc = self._step().mapaccum("trajectory", n - 1)
+            X = ca.horzcat(x0, acc(x0, ca.vertcat(U[:, :-1], U[:, 1:]), p, dt))
+        else:
+            X = ca.MX(0, n)
+        return p, z, xm, U, dt, X, self.output.map(n)(X, U, p)
+
     def simulate_function(self, n: int) -> ca.Function:
         """``(p, z, xm, U, dt) -> (X (n_x, n), H (n_out, n))``."""
         key = ("simulate", n)
         if key not in self._cache:
-            p = ca.MX.sym("p", self.n_p)
-            z = ca.MX.sym("z", len(self.free_states))
-            xm = ca.MX.sym("xm", len(self.measured_states))
-            U = ca.MX.sym("U", self.n_u, n)
-            dt = ca.MX.sym("dt")
-            x0 = self._initial(p, z, xm, U[:, 0])
-            if self.n_x:
-                acc = self._step().mapaccum("trajectory", n - 1)
-                X = ca.horzcat(x0, acc(x0, ca.vertcat(U[:, :-1], U[:, 1:]), p, dt))
-            else:
-                X = ca.MX(0, n)
-            H = self.output.map(n)(X, U, p)
+            p, z, xm, U, dt, X, H = self._trajectory(n)
             self._cache[key] = ca.Function("simulate", [p, z, xm, U, dt], [X, H])
         return self._cache[key]
 
