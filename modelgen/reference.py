@@ -19,30 +19,12 @@ iteration on the equilibrium residual, started from the model's guess.
 from __future__ import annotations
 
 import numpy as np
-import sympy as sp
 
 from .evaluator import Evaluator, sort_descending
+from .symbolic.numeric import vector_function
 
 NEWTON_MAX_ITERATIONS = 60
 NEWTON_TOLERANCE = 1e-12
-
-
-def _vector_function(exprs, args):
-    """Lambdify a list of expressions into ``f(columns, n) -> (len(exprs), n)`` float64."""
-    exprs = list(exprs)
-    if not exprs:
-        return lambda columns, n: np.empty((0, n))
-    fn = sp.lambdify(args, exprs, modules="numpy", cse=True)
-
-    def call(columns, n):
-        with np.errstate(all="ignore"):
-            values = fn(*columns)
-        out = np.empty((len(exprs), n))
-        for row, value in zip(out, values):
-            row[...] = np.real_if_close(np.asarray(value))
-        return out
-
-    return call
 
 
 class ReferenceEvaluator(Evaluator):
@@ -62,17 +44,17 @@ class ReferenceEvaluator(Evaluator):
         params, eqs = sym.params, sym.equilibrium_symbols
         both = list(params) + list(eqs)
         if sym.equilibrium is not None:
-            self._closed = _vector_function([sym.equilibrium[e] for e in eqs], params)
+            self._closed = vector_function([sym.equilibrium[e] for e in eqs], params)
         else:
             self._closed = None
             residual = sym.equilibrium_residual
-            self._residual = _vector_function(list(residual), both)
-            self._jacobian = _vector_function(list(residual.jacobian(eqs)), both)
-            self._guess = _vector_function([sym.equilibrium_guess[e] for e in eqs], params)
-        self._mdk = _vector_function(list(sym.M) + list(sym.D) + list(sym.K), both)
-        self._A = _vector_function(list(sym.A), both)
+            self._residual = vector_function(list(residual), both)
+            self._jacobian = vector_function(list(residual.jacobian(eqs)), both)
+            self._guess = vector_function([sym.equilibrium_guess[e] for e in eqs], params)
+        self._mdk = vector_function(list(sym.M) + list(sym.D) + list(sym.K), both)
+        self._A = vector_function(list(sym.A), both)
         self._reasons = [reason for reason, _ in sym.validity]
-        self._conditions = _vector_function([expr for _, expr in sym.validity], both)
+        self._conditions = vector_function([expr for _, expr in sym.validity], both)
 
     # ------------------------------------------------------------------ internals
 

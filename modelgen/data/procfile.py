@@ -23,7 +23,7 @@ from pathlib import Path
 
 from .. import paths
 from ..errors import ModelFileError, UserError
-from ..symbolic.spec import LawSpec, _File, read_law, read_toml
+from ..symbolic.spec import LawSpec, ModelFile, read_law, read_toml
 
 #: block types and the profile of the speed / normal force inside one application
 BLOCK_TYPES = ("drag", "stop", "pressure-steps", "velocity-steps")
@@ -137,7 +137,7 @@ _PAIRS = {"model_error": [("cycle_period_min", "cycle_period_max")],
                         ("dropout_min", "dropout_max"), ("spike_min", "spike_max")]}
 
 
-def _settings(file: _File, table: str, base):
+def _settings(file: ModelFile, table: str, base):
     """``base`` with the keys of ``[table]`` applied (each checked against its range)."""
     given = file.table(table)
     cls = type(base)
@@ -206,7 +206,7 @@ _BLOCK_KEYS = {"name", "type", "count", "duration", "pause", "pressure", "speed"
 ORDERS = ("groups", "cycle")
 
 
-def _positive_levels(file: _File, value, where: str) -> tuple[float, ...]:
+def _positive_levels(file: ModelFile, value, where: str) -> tuple[float, ...]:
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         value = [value]
     if isinstance(value, dict):
@@ -232,7 +232,7 @@ def _positive_levels(file: _File, value, where: str) -> tuple[float, ...]:
     return tuple(out)
 
 
-def _bounded(file: _File, entry: dict, where: str, key: str, lo: float, hi: float, default=None,
+def _bounded(file: ModelFile, entry: dict, where: str, key: str, lo: float, hi: float, default=None,
              open_lo: bool = False) -> float:
     """A number of a block in [lo, hi] (or (lo, hi]); ``default`` when absent (None: required)."""
     if key not in entry:
@@ -245,7 +245,7 @@ def _bounded(file: _File, entry: dict, where: str, key: str, lo: float, hi: floa
     return number
 
 
-def _block(file: _File, entry, index: int) -> Block:
+def _block(file: ModelFile, entry, index: int) -> Block:
     where = f"block[{index}]"
     if not isinstance(entry, dict):
         raise file.fail(where, "expected a table [[block]]")
@@ -277,7 +277,7 @@ def _block(file: _File, entry, index: int) -> Block:
     return Block(name, kind, count, duration, pause, pressure, speed, power, final, transition, order)
 
 
-def _speed_levels(file: _File, entry: dict, where: str, kind: str):
+def _speed_levels(file: ModelFile, entry: dict, where: str, kind: str):
     """(speed levels m/s or None, power levels W or None): exactly one is given."""
     speed = _positive_levels(file, entry["speed"], f"{where}.speed") if "speed" in entry else None
     power = _positive_levels(file, entry["power"], f"{where}.power") if "power" in entry else None
@@ -288,7 +288,7 @@ def _speed_levels(file: _File, entry: dict, where: str, kind: str):
     return speed, power
 
 
-def _blocks(file: _File) -> tuple[tuple[Block, ...], int, float]:
+def _blocks(file: ModelFile) -> tuple[tuple[Block, ...], int, float]:
     """The ``[[block]]`` tables of a file: (blocks, total applications, mean duration s)."""
     entries = file.doc.get("block")
     if not isinstance(entries, list) or not entries:
@@ -303,7 +303,7 @@ def _blocks(file: _File) -> tuple[tuple[Block, ...], int, float]:
 def read_schedule(path: Path) -> Schedule:
     """Read and check a schedule file (``[schedule]`` and ``[[block]]`` tables)."""
     path = Path(path)
-    file = _File(path, read_toml(path))
+    file = ModelFile(path, read_toml(path))
     if "schedule" not in file.doc:
         kind = "procedure" if "procedure" in file.doc else "TOML"
         raise file.fail("schedule", f"this is a {kind} file, not a schedule (expected a [schedule] table)")
@@ -409,7 +409,7 @@ RESERVED = {"time", "application", "phase", "mu", "mu_law", "temperature", "norm
             "lead_in", "lead_out", "force_offset", "metadata"}
 
 
-def _parameters(file: _File, law: LawSpec, given: dict | None, scatter: float | None) -> dict[str, Nominal]:
+def _parameters(file: ModelFile, law: LawSpec, given: dict | None, scatter: float | None) -> dict[str, Nominal]:
     if given is None:   # --law without a procedure: the law file's defaults are the nominal values
         return {name: Nominal(p.default, scatter or 0.0, p.unit) for name, p in law.parameters.items()}
     file.unknown_keys(given, set(law.parameters), "parameters")
@@ -437,9 +437,9 @@ def _parameters(file: _File, law: LawSpec, given: dict | None, scatter: float | 
     return out
 
 
-def _wiring(file: _File, law: LawSpec, inputs_table: dict):
+def _wiring(file: ModelFile, law: LawSpec, inputs_table: dict):
     """(inputs, temperature_state, extra_columns): how the law meets the measured columns."""
-    law_file = _File(law.path, law.document)
+    law_file = ModelFile(law.path, law.document)
     state_names = [s.name for s in law.states]
     file.unknown_keys(inputs_table, set(law.inputs), "inputs")
     inputs = {}
@@ -478,13 +478,13 @@ def _wiring(file: _File, law: LawSpec, inputs_table: dict):
     return inputs, temperature_state, extra
 
 
-def _initial(file: _File, law: LawSpec, table: dict) -> dict[str, float]:
+def _initial(file: ModelFile, law: LawSpec, table: dict) -> dict[str, float]:
     file.unknown_keys(table, {s.name for s in law.states}, "initial")
     return {name: file.number(value, f"initial.{name}") for name, value in table.items()}
 
 
 def _check_names(law: LawSpec) -> None:
-    law_file = _File(law.path, law.document)
+    law_file = ModelFile(law.path, law.document)
     for name in law.parameters:
         if name in RESERVED or name.startswith("state_"):
             raise law_file.fail(f"parameters.{name}", f"parameter name {name!r} clashes with a column of the "
@@ -508,7 +508,7 @@ def load_procedure(procedure=None, *, schedule=None, law=None, scatter: float | 
     if law is not None:
         return _from_law(Path(law).expanduser(), schedule, scatter)
     path = _resolve(DEFAULT_PROCEDURE if procedure is None else procedure, "procedure", None)
-    file = _File(path, read_toml(path))
+    file = ModelFile(path, read_toml(path))
     if "procedure" not in file.doc:
         kind = "schedule" if "schedule" in file.doc else "TOML"
         raise file.fail("procedure", f"this is a {kind} file, not a procedure (expected a [procedure] table)")
@@ -523,7 +523,7 @@ def load_procedure(procedure=None, *, schedule=None, law=None, scatter: float | 
     law_spec = _law(law_path)
     sched = _schedule_of(file, head, name, schedule)
     inputs, temperature_state, extra = _wiring(file, law_spec, file.table("inputs"))
-    sched_file = _File(sched.path, sched.document)
+    sched_file = ModelFile(sched.path, sched.document)
     settings = {key: _settings(file, key, _settings(sched_file, key, cls())) for key, cls in SETTINGS.items()}
     extra_noise = {}
     for column, value in file.table("extra_noise").items():
@@ -546,16 +546,16 @@ def _from_law(law_path: Path, schedule, scatter) -> ProcedureSpec:
         sched = load_procedure(None).schedule
     else:
         sched = read_schedule(_resolve(schedule, "schedule", None))
-    file = _File(law_path, {})
+    file = ModelFile(law_path, {})
     inputs, temperature_state, extra = _wiring(file, law_spec, {})
-    sched_file = _File(sched.path, sched.document)
+    sched_file = ModelFile(sched.path, sched.document)
     settings = {key: _settings(sched_file, key, cls()) for key, cls in SETTINGS.items()}
     return ProcedureSpec(law_spec.name, law_spec.title, None, law_spec, sched,
                          _parameters(file, law_spec, None, scatter), {}, inputs, temperature_state, extra,
                          **settings, extra_noise={})
 
 
-def _schedule_of(file: _File, head: dict, name: str, override) -> Schedule:
+def _schedule_of(file: ModelFile, head: dict, name: str, override) -> Schedule:
     """The schedule a procedure runs: the override, its ``schedule`` key or its own blocks."""
     if override is not None:
         return read_schedule(_resolve(override, "schedule", None))

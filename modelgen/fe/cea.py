@@ -206,7 +206,7 @@ def solve_region(M, D, K, region, options: CEAOptions | None = None, vectors: bo
     options = options or CEAOptions()
     started = time.perf_counter()
     pencil = _Pencil(M, D, K)
-    with _blas_threads(options.blas_threads):
+    with blas_threads(options.blas_threads):
         if 2 * pencil.n <= options.dense_below:
             result = _dense(pencil, region, options, vectors)
         else:
@@ -215,7 +215,8 @@ def solve_region(M, D, K, region, options: CEAOptions | None = None, vectors: bo
     return result
 
 
-def _blas_threads(limit):
+def blas_threads(limit):
+    """A context holding BLAS at ``limit`` threads (None: leave the library's setting)."""
     if limit is None:
         return contextlib.nullcontext()
     from threadpoolctl import threadpool_limits
@@ -226,14 +227,24 @@ def _blas_threads(limit):
 # --------------------------------------------------------------------------- dense path
 
 
-def _dense(pencil: _Pencil, region, options: CEAOptions, vectors: bool) -> CEAResult:
-    n = pencil.n
-    M, D, K = (X.toarray() for X in (pencil.M, pencil.D, pencil.K))
+def companion(M: np.ndarray, D: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The linearisation ``A z = λ B z`` (module doc) of a dense QEP: ``(A, B)``, each (2n, 2n)."""
+    n = M.shape[0]
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-K, -D]])
     B = np.block([[np.eye(n), np.zeros((n, n))], [np.zeros((n, n)), M]])
+    return A, B
+
+
+def finite_pencil_eigenvalues(alpha: np.ndarray, beta: np.ndarray) -> np.ndarray:
+    """Which homogeneous eigenvalues ``(alpha, beta)`` of QZ are finite (bool mask)."""
+    return np.abs(beta) > 1e-13 * np.abs(alpha)
+
+
+def _dense(pencil: _Pencil, region, options: CEAOptions, vectors: bool) -> CEAResult:
+    A, B = companion(*(X.toarray() for X in (pencil.M, pencil.D, pencil.K)))
     alpha_beta, Z = scipy.linalg.eig(A, B, homogeneous_eigvals=True)
     alpha, beta = alpha_beta
-    finite = np.abs(beta) > 1e-13 * np.abs(alpha)
+    finite = finite_pencil_eigenvalues(alpha, beta)
     with np.errstate(all="ignore"):
         lam = np.where(finite, alpha / np.where(finite, beta, 1.0), np.inf)
     keep = finite & _in_cover(np.where(finite, lam, 0), upper_cover(region))

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import UserError
-from ..evaluator import Evaluator
+from ..evaluator import Evaluator, modal_data
 from .cea import CEAOptions, CEAResult, solve_region
 from .spec import check_region
 
@@ -39,22 +39,18 @@ def resolve_region(region, default):
     return check_region(region)
 
 
-class SparseEvaluator(Evaluator):
-    """Full CEA of one matrix model (see module doc)."""
+class MatrixEvaluator(Evaluator):
+    """What every evaluator of a matrix model shares: parameters, the default region, the
+    operating point (validity, equilibrium) and the region-based max Re and modes.
+    Subclasses implement ``eigenvalues(params, region=None)`` and ``matrices``."""
 
-    backend = "sparse"
-
-    def __init__(self, model, options: CEAOptions | None = None):
+    def __init__(self, model, region=None):
         self.model = model
         self.system = model.system
-        self.options = options or CEAOptions()
         self.parameter_names = tuple(model.parameters)
         self.parameters = dict(model.parameters)
         self.defaults = self.parameters
-        self.region = model.region
-
-    def __repr__(self):
-        return f"<modelgen evaluator {self.model.name!r} backend='sparse' n={self.system.size}>"
+        self.region = region if region is not None else model.region
 
     def validity(self, params):
         """``(valid bool (N,), reason str (N,))`` of the operating point."""
@@ -64,6 +60,27 @@ class SparseEvaluator(Evaluator):
     def equilibrium(self, params) -> dict:
         """Operating point: the coefficient, the contact values and the law's states, each (N,)."""
         return operating_values(self.model, self.parameter_array(params))
+
+    def max_real(self, params, region=None) -> np.ndarray:
+        """Largest real part in the region per set (N,): -inf without eigenvalues, NaN if invalid."""
+        return max_real_of(self.eigenvalues(params, region))
+
+    def modes(self, params, region=None):
+        """Per set ``(freq_hz, damping_ratio)`` of the eigenvalues in the region."""
+        return [modal_data(lam) for lam in self.eigenvalues(params, region)]
+
+
+class SparseEvaluator(MatrixEvaluator):
+    """Full CEA of one matrix model (see module doc)."""
+
+    backend = "sparse"
+
+    def __init__(self, model, options: CEAOptions | None = None):
+        super().__init__(model)
+        self.options = options or CEAOptions()
+
+    def __repr__(self):
+        return f"<modelgen evaluator {self.model.name!r} backend='sparse' n={self.system.size}>"
 
     def matrices(self, params):
         """``(M, D, K)``: three lists of N sparse CSR matrices (None for invalid sets);
@@ -104,12 +121,6 @@ class SparseEvaluator(Evaluator):
     def max_real(self, params, region=None, executor=None) -> np.ndarray:
         """Largest real part in the region per set (N,): -inf without eigenvalues, NaN if invalid."""
         return max_real_of(self.eigenvalues(params, region, executor))
-
-    def modes(self, params, region=None):
-        """Per set ``(freq_hz, damping_ratio)`` of the eigenvalues in the region."""
-        from ..evaluator import modal_data as modes
-
-        return [modes(lam) for lam in self.eigenvalues(params, region)]
 
 
 def operating_values(model, P: np.ndarray) -> dict:

@@ -8,10 +8,10 @@ inputs ``u0`` the states rest at ``s0`` with ``f(s0, u0, q) = 0``; the perturbat
     δs' = A δs + B δu,        δmu = c_s·δs + c_u·δu,
 
 with ``A = ∂f/∂s``, ``B = ∂f/∂u``, ``c_s = ∂c/∂s``, ``c_u = ∂c/∂u`` at ``(s0, u0)``. All
-four come from sympy derivatives of the law's symbolic form (the same expressions the
-symbolic core builds its :class:`~modelgen.symbolic.derive.FrictionLaw` from). Inputs with a
-declared condition ``Q > 0`` (in the mechanics or the law) are positive symbols, so
-``abs(F_n*v_r)`` is ``F_n*v_r`` on the sliding branch, as in :mod:`modelgen.symbolic.derive`.
+four are sympy derivatives of the law as :func:`modelgen.symbolic.derive.friction_law` builds
+it (the one home of a law's symbolic form and facts). Inputs with a declared condition
+``Q > 0`` (in the mechanics or the law) are positive on the sliding branch, so
+``abs(F_n*v_r)`` is ``F_n*v_r`` there, as in :mod:`modelgen.symbolic.derive`.
 
 The steady state is closed-form when sympy solves ``f = 0`` for ``s`` uniquely, else a
 batched Newton iteration from the solution of the rates linearised at ``s = 0``.
@@ -25,9 +25,9 @@ import numpy as np
 import sympy as sp
 
 from ..symbolic import expressions
-from ..reference import _vector_function
+from ..symbolic.numeric import vector_function
+from ..symbolic.derive import friction_law
 from ..symbolic.spec import LawSpec
-from ..symbolic.derive import FrictionLaw
 
 NEWTON_MAX_ITERATIONS = 60
 NEWTON_TOLERANCE = 1e-13
@@ -48,52 +48,57 @@ class LawPoint:
 
 
 class LinearisedLaw:
-    """Numeric steady state and linearisation of one friction law (see module doc)."""
+    """Numeric steady state and linearisation of one friction law (see module doc).
 
-    def __init__(self, law: LawSpec, positive_inputs=()):
+    ``law``: the law file; ``positive_inputs``: inputs with a declared condition ``Q > 0``
+    (the steady-sliding branch); ``defaults``: parameter name -> default of the composed
+    model (its ``[defaults]`` applied), carried by :attr:`symbolic`.
+    """
+
+    def __init__(self, law: LawSpec, positive_inputs=(), defaults: dict | None = None):
         self.spec = law
-        self.parameter_names = tuple(law.parameters)
-        self.input_names = tuple(law.inputs)
-        self.state_names = tuple(s.name for s in law.states)
-        q = tuple(sp.Symbol(name, real=True) for name in self.parameter_names)
-        u = tuple(sp.Symbol(name, positive=True) if name in positive_inputs else sp.Symbol(name, real=True)
-                  for name in self.input_names)
-        s = tuple(sp.Symbol(name, real=True) for name in self.state_names)
-        namespace = dict(zip(self.parameter_names, q))
-        namespace.update(zip(self.input_names, u))
-        namespace.update(zip(self.state_names, s))
-        definitions = {}
-        for name, quantity in law.definitions.items():
-            namespace[name] = definitions[name] = expressions.to_sympy(quantity.tree, namespace)
-        rates = sp.Matrix([expressions.to_sympy(state.rate, namespace) for state in law.states])
-        coefficient = expressions.to_sympy(law.coefficient, namespace)
-        self.symbolic = FrictionLaw(name=law.name, title=law.title, params=q, states=s, inputs=u,
-                                    rates=rates if s else sp.zeros(0, 1), coefficient=coefficient,
-                                    measured=dict(law.measured), definitions=definitions)
+        symbolic, namespace = friction_law(law)
+        if defaults:
+            symbolic.defaults = {name: float(defaults.get(name, value)) for name, value in symbolic.defaults.items()}
+        #: the law as written, with its facts (:class:`~modelgen.symbolic.derive.FrictionLaw`)
+        self.symbolic = symbolic
+        self.parameter_names = symbolic.parameter_names
+        self.input_names = symbolic.input_names
+        self.state_names = symbolic.state_names
+        q, u, s = symbolic.params, symbolic.inputs, symbolic.states
+        # steady-sliding branch: inputs declared "> 0" are positive there (abs(F_n*v_r) = F_n*v_r)
+        branch = {x: sp.Dummy(x.name, positive=True) for x in u if x.name in positive_inputs}
+        back = {dummy: x for x, dummy in branch.items()}
+        rates_branch = symbolic.rates.subs(branch)
+        rates = rates_branch.subs(back)
+        coefficient = symbolic.coefficient.subs(branch).subs(back)
         self.n_states, self.n_inputs = len(s), len(u)
         args = list(q) + list(u) + list(s)
-        self._rates = _vector_function(list(rates), args)
-        self._rate_jacobian = _vector_function(list(rates.jacobian(s)) if s else [], args)
-        self._input_jacobian = _vector_function(list(rates.jacobian(u)) if s and u else [], args)
-        self._coefficient = _vector_function([coefficient], args)
-        self._c_s = _vector_function([sp.diff(coefficient, x) for x in s], args)
-        self._c_u = _vector_function([sp.diff(coefficient, x) for x in u], args)
+        self._rates = vector_function(list(rates), args)
+        self._rate_jacobian = vector_function(list(rates.jacobian(s)) if s else [], args)
+        self._input_jacobian = vector_function(list(rates.jacobian(u)) if s and u else [], args)
+        self._coefficient = vector_function([coefficient], args)
+        self._c_s = vector_function([sp.diff(coefficient, x) for x in s], args)
+        self._c_u = vector_function([sp.diff(coefficient, x) for x in u], args)
         self.closed_form = None
         self._steady = None
         self._guess = None
         if s:
-            self._steady_state_functions(rates, q, u, s)
-        self._conditions = [(c.reason, _vector_function([expressions.to_sympy(c.tree, namespace)], args))
+            self._steady_state_functions(rates_branch, q, u, s, back)
+        self._conditions = [(c.reason, vector_function([expressions.to_sympy(c.tree, namespace)], args))
                             for c in law.validity]
 
-    def _steady_state_functions(self, rates, q, u, s) -> None:
+    def _steady_state_functions(self, rates, q, u, s, back) -> None:
+        """Closed-form steady state of ``rates`` (on the sliding branch) when sympy finds a
+        unique one, else the start guess of the Newton iteration."""
         try:
             solutions = sp.solve(list(rates), list(s), dict=True)
         except (NotImplementedError, sp.PolynomialError):
             solutions = []
         if len(solutions) == 1 and set(solutions[0]) == set(s):
-            self.closed_form = {str(x): solutions[0][x] for x in s}
-            self._steady = _vector_function([solutions[0][x] for x in s], list(q) + list(u))
+            solved = {x: solutions[0][x].subs(back) for x in s}
+            self.closed_form = {str(x): solved[x] for x in s}
+            self._steady = vector_function([solved[x] for x in s], list(q) + list(u))
             return
         zero = dict.fromkeys(s, 0)
         jacobian = rates.jacobian(s).subs(zero)
@@ -103,7 +108,7 @@ class LinearisedLaw:
                 raise ValueError
         except (ValueError, ZeroDivisionError, sp.NonInvertibleMatrixError):
             step = sp.zeros(len(s), 1)
-        self._guess = _vector_function(list(step), list(q) + list(u))
+        self._guess = vector_function(list(step.subs(back)), list(q) + list(u))
 
     # ------------------------------------------------------------------ numeric
 

@@ -9,7 +9,7 @@ default region or None) and :meth:`reduced` (a POD-reduced evaluator).
 from __future__ import annotations
 
 from ..errors import UserError
-from .spec import FEModelSpec, read_fe_model
+from .spec import read_fe_model
 
 BACKENDS = ("auto", "sparse")
 
@@ -19,7 +19,7 @@ class FEModel:
 
     kind = "matrices"
 
-    def __init__(self, spec: FEModelSpec):
+    def __init__(self, spec):
         from .system import MatrixSystem
 
         self.spec = spec

@@ -42,10 +42,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import UserError
-from ..evaluator import Evaluator
 from ..parameters import broadcast
-from .cea import CEAOptions, in_region, sort_descending
-from .evaluator import max_real_of, operating_values, resolve_region
+from .cea import CEAOptions, blas_threads, companion, finite_pencil_eigenvalues, in_region, sort_descending
+from .evaluator import MatrixEvaluator, max_real_of, resolve_region
 
 CHUNK = 256
 SINGULAR_MASS = 1e-12
@@ -142,9 +141,7 @@ def reduce(model, snapshots, region=None, *, tol: float = 1e-5, dimension: int |
     """
     if keep not in ("found", "region"):
         raise UserError(f"keep={keep!r}: choose 'found' or 'region'", source="reduced")
-    from .cea import _blas_threads
-
-    with _blas_threads(1 if options is None else options.blas_threads):
+    with blas_threads(1 if options is None else options.blas_threads):
         return _reduce(model, snapshots, region, tol, dimension, options, executor, snapshot_region, keep)
 
 
@@ -175,19 +172,14 @@ def _reduce(model, snapshots, region, tol, dimension, options, executor, snapsho
     return reduced
 
 
-class ReducedEvaluator(Evaluator):
+class ReducedEvaluator(MatrixEvaluator):
     """Eigenvalues of the POD-projected model, batched over parameter sets (module doc)."""
 
     backend = "reduced"
 
     def __init__(self, model, basis: Basis, region=None):
-        self.model = model
-        self.system = model.system
+        super().__init__(model, region)
         self.basis = basis
-        self.region = region if region is not None else model.region
-        self.parameter_names = tuple(model.parameters)
-        self.parameters = dict(model.parameters)
-        self.defaults = self.parameters
         V = basis.V
         self.d = V.shape[1]
         self.terms = {key: np.array([V.T @ (A @ V) for A in block.matrices]).reshape(-1, self.d, self.d)
@@ -210,15 +202,6 @@ class ReducedEvaluator(Evaluator):
     def with_dimension(self, dimension: int) -> ReducedEvaluator:
         """The evaluator of the same snapshots truncated to ``dimension``."""
         return ReducedEvaluator(self.model, self.basis.truncated(dimension), self.region)
-
-    def validity(self, params):
-        """``(valid bool (N,), reason str (N,))`` of the operating point."""
-        op = self.system.operating_point(self.parameter_array(params))
-        return op.valid, op.reason
-
-    def equilibrium(self, params) -> dict:
-        """Operating point: the coefficient, the contact values and the law's states, each (N,)."""
-        return operating_values(self.model, self.parameter_array(params))
 
     def matrices(self, params):
         """Reduced structural ``(M_r, D_r, K_r)``, each (N, d, d) (NaN for invalid sets)."""
@@ -277,13 +260,11 @@ class ReducedEvaluator(Evaluator):
 
     def all_eigenvalues(self, params) -> list[np.ndarray]:
         """Every eigenvalue of the reduced model per set (complex, descending real part)."""
-        from .cea import _blas_threads
-
         P = self.parameter_array(params)
         n = P.shape[1]
         size = min(CHUNK, max(1, -(-n // max(self.threads, 1))))
         blocks = [P[:, start:start + size] for start in range(0, n, size)]
-        with _blas_threads(self.blas_threads):
+        with blas_threads(self.blas_threads):
             if self.threads > 1 and len(blocks) > 1:
                 from concurrent.futures import ThreadPoolExecutor
 
@@ -338,11 +319,9 @@ class ReducedEvaluator(Evaluator):
             law = op.law
             M, D, K = (X.toarray() for X in border(sp.csr_matrix(M), sp.csr_matrix(D), sp.csr_matrix(K), Nr, Sr,
                                                    row("force"), law.A[0], law.B[0], law.c_s[0], law.c_u[0]))
-        m = M.shape[0]
-        A = np.block([[np.zeros((m, m)), np.eye(m)], [-K, -D]])
-        B = np.block([[np.eye(m), np.zeros((m, m))], [np.zeros((m, m)), M]])
+        A, B = companion(M, D, K)
         alpha, beta = scipy.linalg.eig(A, B, right=False, homogeneous_eigvals=True)
-        finite = np.abs(beta) > 1e-13 * np.abs(alpha)
+        finite = finite_pencil_eigenvalues(alpha, beta)
         return alpha[finite] / beta[finite]
 
     def eigenvalues(self, params, region=None) -> list[np.ndarray]:
@@ -351,14 +330,6 @@ class ReducedEvaluator(Evaluator):
         return [lam if np.isnan(lam.real).any() else lam[in_region(lam, region)]
                 for lam in self.all_eigenvalues(params)]
 
-    def max_real(self, params, region=None) -> np.ndarray:
-        """Largest real part in the region per set (N,): -inf without eigenvalues, NaN if invalid."""
-        return max_real_of(self.eigenvalues(params, region))
-
-    def modes(self, params, region=None):
-        from ..evaluator import modal_data as modes
-
-        return [modes(lam) for lam in self.eigenvalues(params, region)]
 
 
 def compare(reduced: ReducedEvaluator, full, params, region=None) -> list[dict]:

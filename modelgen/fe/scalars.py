@@ -13,7 +13,7 @@ import numpy as np
 import sympy as sp
 
 from ..symbolic import expressions
-from ..reference import _vector_function
+from ..symbolic.numeric import vector_function
 from .spec import MatrixMechanicsSpec
 
 
@@ -39,10 +39,10 @@ class ScalarFunctions:
             self.contact_exprs.append(namespace[name])
         self.namespace = namespace
         self.args = list(self.symbols) + [self.mu]
-        self._contact = _vector_function(self.contact_exprs, self.args)
+        self._contact = vector_function(self.contact_exprs, self.args)
         self.depends_on_mu = any(expr.has(self.mu) for expr in self.contact_exprs)
         self.conditions = [(c.reason, c.text, expressions.to_sympy(c.tree, namespace)) for c in mechanics.validity]
-        self._conditions = _vector_function([expr for *_, expr in self.conditions], self.args)
+        self._conditions = vector_function([expr for *_, expr in self.conditions], self.args)
 
     def sympy(self, tree) -> sp.Expr:
         """The sympy expression of a scalar tree of this file (parameters and ``mu``)."""
@@ -50,7 +50,7 @@ class ScalarFunctions:
 
     def compile(self, trees) -> callable:
         """``f(p, mu) -> (len(trees), N)`` for a list of scalar trees."""
-        fn = _vector_function([self.sympy(tree) for tree in trees], self.args)
+        fn = vector_function([self.sympy(tree) for tree in trees], self.args)
         return lambda p, mu: fn(list(p) + [np.asarray(mu, dtype=np.float64)], _n(p, mu))
 
     def contact_values(self, p: np.ndarray, mu: np.ndarray) -> np.ndarray:

@@ -30,10 +30,16 @@ from ..errors import ModelFileError
 from ..symbolic.spec import (
     Condition,
     LawSpec,
+    ModelFile,
+    ModelSpec,
     Parameter,
     Quantity,
-    _declare,
-    _File,
+    check_law_inputs,
+    check_law_names,
+    check_similarity_complete,
+    composed_parameters,
+    declare,
+    read_composed,
     read_law,
     read_toml,
     spec_hash,
@@ -90,22 +96,6 @@ class MatrixMechanicsSpec:
         return f"matrices.{name}"
 
 
-@dataclass(frozen=True)
-class FEModelSpec:
-    """A composed model whose mechanics are matrices (fields as :class:`modelgen.symbolic.spec.ModelSpec`)."""
-
-    name: str
-    title: str
-    path: Path
-    files: tuple[Path, ...]
-    hash: str
-    mechanics: MatrixMechanicsSpec
-    law: LawSpec
-    parameters: dict[str, Parameter]
-    overrides: dict[str, float]
-    document: dict = field(repr=False, default_factory=dict)
-
-
 # --------------------------------------------------------------------------- detection
 
 
@@ -130,7 +120,7 @@ _TOP_KEYS = {"mechanics", "parameters", "definitions", "matrices", "symmetry", "
 
 def read_matrix_mechanics(path: Path) -> MatrixMechanicsSpec:
     """Read and check a matrix mechanics file (see module doc); matrices are not read here."""
-    file = _File(path, read_toml(path))
+    file = ModelFile(path, read_toml(path))
     file.unknown_keys(file.doc, _TOP_KEYS, "")
     head = file.table("mechanics", required=True)
     file.unknown_keys(head, {"name", "title", "description", "reference", "kind"}, "mechanics")
@@ -143,7 +133,7 @@ def read_matrix_mechanics(path: Path) -> MatrixMechanicsSpec:
     friction = file.table("friction")
     file.unknown_keys(friction, {"coefficient", "force"}, "friction")
     coefficient = file.ident(file.text(friction, "coefficient", "friction"), "friction.coefficient")
-    _declare(file, names, [coefficient], "friction.coefficient")
+    declare(file, names, [coefficient], "friction.coefficient")
     definitions = file.definitions("definitions", names, set())
     scalars = set(names)
 
@@ -161,7 +151,7 @@ def read_matrix_mechanics(path: Path) -> MatrixMechanicsSpec:
                                contact, validity, region, file.doc)
 
 
-def _matrix_table(file: _File, names: set[str]) -> dict[str, str]:
+def _matrix_table(file: ModelFile, names: set[str]) -> dict[str, str]:
     table = file.table("matrices", required=True)
     if not table:
         raise file.fail("matrices", "declare at least one matrix")
@@ -179,7 +169,7 @@ def _matrix_table(file: _File, names: set[str]) -> dict[str, str]:
     return out
 
 
-def _symmetry(file: _File, matrices: dict) -> tuple[tuple, tuple, float]:
+def _symmetry(file: ModelFile, matrices: dict) -> tuple[tuple, tuple, float]:
     table = file.table("symmetry")
     file.unknown_keys(table, {"symmetric", "skew", "tolerance"}, "symmetry")
     lists = []
@@ -202,7 +192,7 @@ def _symmetry(file: _File, matrices: dict) -> tuple[tuple, tuple, float]:
     return lists[0], lists[1], tolerance
 
 
-def _affine(file: _File, value, where: str, scalars: set[str], matrices: dict) -> Affine:
+def _affine(file: ModelFile, value, where: str, scalars: set[str], matrices: dict) -> Affine:
     if not isinstance(value, str):
         raise file.fail(where, f"expected an expression string, got {type(value).__name__}")
     tree = expressions.parse(value, source=file.source, key=where, names=scalars | set(matrices))
@@ -210,7 +200,7 @@ def _affine(file: _File, value, where: str, scalars: set[str], matrices: dict) -
     return Affine(value.strip(), terms)
 
 
-def _assembly(file: _File, scalars: set[str], matrices: dict) -> dict[str, Affine]:
+def _assembly(file: ModelFile, scalars: set[str], matrices: dict) -> dict[str, Affine]:
     table = file.table("assembly", required=True)
     file.unknown_keys(table, set(ASSEMBLY_KEYS), "assembly")
     out = {}
@@ -226,7 +216,7 @@ def _assembly(file: _File, scalars: set[str], matrices: dict) -> dict[str, Affin
     return out
 
 
-def _contact(file: _File, scalars: set[str], names: set[str], matrices: dict) -> dict[str, ContactQuantity]:
+def _contact(file: ModelFile, scalars: set[str], names: set[str], matrices: dict) -> dict[str, ContactQuantity]:
     out: dict[str, ContactQuantity] = {}
     for qname, entry in file.table("contact").items():
         where = f"contact.{qname}"
@@ -249,7 +239,7 @@ def _contact(file: _File, scalars: set[str], names: set[str], matrices: dict) ->
     return out
 
 
-def _region(file: _File) -> tuple[float, float, float, float] | None:
+def _region(file: ModelFile) -> tuple[float, float, float, float] | None:
     table = file.table("analysis")
     file.unknown_keys(table, {"region"}, "analysis")
     if "region" not in table:
@@ -283,55 +273,24 @@ def check_region(region, *, source: str = "region", key: str = "region") -> tupl
 # --------------------------------------------------------------------------- composed model
 
 
-def read_fe_model(path: Path) -> FEModelSpec:
-    """Read a composed model file whose mechanics are matrices, and its law."""
-    path = Path(path).resolve()
-    file = _File(path, read_toml(path))
-    file.unknown_keys(file.doc, {"model", "defaults"}, "")
-    head = file.table("model", required=True)
-    file.unknown_keys(head, {"name", "title", "description", "mechanics", "friction"}, "model")
-    name = file.ident(file.text(head, "name", "model"), "model.name")
-    paths = {}
-    for key in ("mechanics", "friction"):
-        relative = file.text(head, key, "model")
-        target = (file.path.parent / relative).resolve()
-        if not target.is_file():
-            raise file.fail(f"model.{key}", f"file {relative!r} not found beside the model file ({target})")
-        paths[key] = target
-    mechanics = read_matrix_mechanics(paths["mechanics"])
-    law = read_law(paths["friction"])
+def read_fe_model(path: Path) -> ModelSpec:
+    """Read a composed model file whose mechanics are matrices, and its law: a
+    :class:`~modelgen.symbolic.spec.ModelSpec` whose ``mechanics`` is a :class:`MatrixMechanicsSpec`."""
+    composed = read_composed(path)
+    mechanics = read_matrix_mechanics(composed.mechanics)
+    law = read_law(composed.friction)
     _check_composition(mechanics, law)
-    parameters = dict(mechanics.parameters)
-    parameters.update(law.parameters)
-    overrides = {}
-    for pname, value in file.table("defaults").items():
-        where = f"defaults.{pname}"
-        if pname not in parameters:
-            raise file.fail(where, f"unknown parameter {pname!r} (parameters: {', '.join(parameters)})")
-        overrides[pname] = file.number(value, where)
-        old = parameters[pname]
-        parameters[pname] = Parameter(old.name, overrides[pname], old.unit, old.description, file.source)
-    files = (path, paths["mechanics"], paths["friction"])
-    return FEModelSpec(name, file.text(head, "title", "model", False, name), path, files, spec_hash(files),
-                       mechanics, law, parameters, overrides, file.doc)
+    check_similarity_complete(law)
+    parameters, overrides = composed_parameters(composed, mechanics.parameters, law.parameters)
+    files = (composed.path, composed.mechanics, composed.friction)
+    return ModelSpec(composed.name, composed.title, composed.path, files, spec_hash(files), mechanics, law,
+                     parameters, overrides, composed.file.doc)
 
 
 def _check_composition(mechanics: MatrixMechanicsSpec, law: LawSpec) -> None:
-    law_file = _File(law.path, law.document)
-    missing = [q for q in law.inputs if q not in mechanics.contact]
-    if missing:
-        provided = ", ".join(mechanics.contact) or "none"
-        raise law_file.fail("law.inputs", f"the law uses contact quantity {missing[0]!r} which mechanics "
-                                          f"{mechanics.name!r} ({mechanics.path.name}) does not provide in "
-                                          f"[contact] (provides: {provided})")
-    mech_names = (set(mechanics.parameters) | set(mechanics.definitions) | set(mechanics.matrices)
-                  | set(mechanics.contact))
-    for kind, names in (("parameters", law.parameters), ("definitions", law.definitions),
-                        ("states", [s.name for s in law.states])):
-        for lname in names:
-            if lname in mech_names:
-                raise law_file.fail(f"{kind}.{lname}", f"{kind[:-1]} {lname!r} clashes with a name of mechanics "
-                                                       f"{mechanics.name!r}")
+    check_law_inputs(law, mechanics.name, mechanics.path.name, list(mechanics.contact), " in [contact]")
+    check_law_names(law, mechanics.name, set(mechanics.parameters) | set(mechanics.definitions)
+                    | set(mechanics.matrices) | set(mechanics.contact))
     coupled = law_is_coupled(law)
     if coupled and mechanics.force is None:
         raise ModelFileError(f"key 'friction.force': law {law.name!r} {coupled}: give the friction force per unit "

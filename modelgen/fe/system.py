@@ -40,7 +40,7 @@ from ..errors import ModelFileError
 from .law import LinearisedLaw
 from .matrices import read_matrix, symmetry_defect
 from .scalars import ScalarFunctions
-from .spec import FEModelSpec, law_is_coupled
+from .spec import law_is_coupled
 
 FIXED_POINT_ITERATIONS = 60
 FIXED_POINT_TOLERANCE = 1e-14
@@ -89,7 +89,7 @@ class OperatingPoint:
 class MatrixSystem:
     """A matrix model's matrices, read and checked, and its parametric augmented QEP."""
 
-    def __init__(self, spec: FEModelSpec):
+    def __init__(self, spec):
         self.spec = spec
         mech = spec.mechanics
         self.parameter_names = tuple(spec.parameters)
@@ -102,7 +102,7 @@ class MatrixSystem:
         self.coupled = bool(law_is_coupled(spec.law))
         positive = {c.tree[1] for c in list(mech.validity) + list(spec.law.validity)
                     if c.tree[0] == "name" and c.tree[1] in mech.contact}
-        self.law = LinearisedLaw(spec.law, positive)
+        self.law = LinearisedLaw(spec.law, positive, {name: p.default for name, p in spec.parameters.items()})
         self.input_rows = np.array([list(mech.contact).index(q) for q in spec.law.inputs], dtype=int)
 
         trees, self.blocks = [], {}

@@ -235,7 +235,9 @@ class ModelSpec:
 
     ``files``: (composed file, mechanics file, law file); ``hash``: sha256 hex over the
     bytes of those files; ``parameters``: name -> :class:`Parameter`, mechanics first
-    then law, with the composed file's ``[defaults]`` applied.
+    then law, with the composed file's ``[defaults]`` applied. ``mechanics`` is a
+    :class:`MechanicsSpec`, or a :class:`modelgen.fe.spec.MatrixMechanicsSpec` for a model
+    whose mechanics are matrices.
     """
 
     name: str
@@ -311,7 +313,7 @@ def _normalised_keys(document: dict, source: str) -> dict:
     return root
 
 
-class _File:
+class ModelFile:
     """Helpers that read typed fields out of one TOML document with precise errors."""
 
     def __init__(self, path: Path, document: dict):
@@ -432,7 +434,7 @@ class _File:
         return tuple(out)
 
 
-def _declare(file: _File, names: set[str], new: list[str] | dict, where: str) -> list[str]:
+def declare(file: ModelFile, names: set[str], new: list[str] | dict, where: str) -> list[str]:
     """Check and add names (normalised); returns them in order."""
     out = []
     for name in new:
@@ -449,7 +451,7 @@ def _declare(file: _File, names: set[str], new: list[str] | dict, where: str) ->
 
 def read_mechanics(path: Path) -> MechanicsSpec:
     """Read and check a mechanics file (see module doc)."""
-    file = _File(path, read_toml(path))
+    file = ModelFile(path, read_toml(path))
     file.unknown_keys(file.doc, {"mechanics", "parameters", "definitions", "coordinates", "contact", "friction",
                                  "algebraic", "validity", "operating_point"}, "")
     head = file.table("mechanics", required=True)
@@ -462,7 +464,7 @@ def read_mechanics(path: Path) -> MechanicsSpec:
     if not coord_table:
         raise file.fail("coordinates", "declare at least one coordinate")
     coordinates = set(coord_table)
-    _declare(file, names, coord_table, "coordinates")
+    declare(file, names, coord_table, "coordinates")
     algebraic_table = file.table("algebraic")
     friction = file.table("friction")
     file.unknown_keys(friction, {"coefficient"}, "friction")
@@ -481,9 +483,9 @@ def read_mechanics(path: Path) -> MechanicsSpec:
         tree = expressions.parse(text, source=file.source, key=where, names=contact_names, coordinates=coordinates)
         contact[qname] = Quantity(qname, tree, text, unit, description)
     names |= set(contact)
-    _declare(file, names, algebraic_table, "algebraic")
+    declare(file, names, algebraic_table, "algebraic")
     if coefficient:
-        _declare(file, names, [coefficient], "friction.coefficient")
+        declare(file, names, [coefficient], "friction.coefficient")
 
     coords = []
     for cname, entry in coord_table.items():
@@ -515,7 +517,7 @@ def read_mechanics(path: Path) -> MechanicsSpec:
                          tuple(coords), contact, coefficient, tuple(algebraic), validity, file.doc, operating_point)
 
 
-def _names_list(file: _File, table: dict, key: str, where: str, allowed, kind: str) -> tuple[str, ...]:
+def _names_list(file: ModelFile, table: dict, key: str, where: str, allowed, kind: str) -> tuple[str, ...]:
     """An array of names from ``allowed`` (each at most once)."""
     value = table.get(key, [])
     if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
@@ -528,7 +530,7 @@ def _names_list(file: _File, table: dict, key: str, where: str, allowed, kind: s
     return tuple(value)
 
 
-def _operating_point(file: _File, contact: dict) -> OperatingPoint | None:
+def _operating_point(file: ModelFile, contact: dict) -> OperatingPoint | None:
     table = file.table("operating_point")
     if "operating_point" not in file.doc:
         return None
@@ -544,7 +546,7 @@ def _operating_point(file: _File, contact: dict) -> OperatingPoint | None:
 
 def read_law(path: Path) -> LawSpec:
     """Read and check a friction-law file (see module doc)."""
-    file = _File(path, read_toml(path))
+    file = ModelFile(path, read_toml(path))
     file.unknown_keys(file.doc, {"law", "parameters", "definitions", "states", "measured", "validity", "similarity",
                                  "fit", "uncertainty"}, "")
     head = file.table("law", required=True)
@@ -555,9 +557,9 @@ def read_law(path: Path) -> LawSpec:
     inputs = head.get("inputs", [])
     if not isinstance(inputs, list) or not all(isinstance(item, str) for item in inputs):
         raise file.fail("law.inputs", "expected an array of contact-quantity names, e.g. [\"F_n\", \"v_r\"]")
-    inputs = _declare(file, names, inputs, "law.inputs")
+    inputs = declare(file, names, inputs, "law.inputs")
     state_table = file.table("states")
-    _declare(file, names, state_table, "states")
+    declare(file, names, state_table, "states")
     definitions = file.definitions("definitions", names, set())
     states = []
     for sname, entry in state_table.items():
@@ -589,7 +591,7 @@ def read_law(path: Path) -> LawSpec:
     return LawSpec(**{**law.__dict__, "similarity": similarity, "fit": fit, "bands": bands})
 
 
-def _similarity(file: _File, law: LawSpec) -> Similarity | None:
+def _similarity(file: ModelFile, law: LawSpec) -> Similarity | None:
     if "similarity" not in file.doc:
         return None
     table = file.table("similarity")
@@ -617,7 +619,7 @@ def _similarity(file: _File, law: LawSpec) -> Similarity | None:
     return Similarity(tree, text, exponents)
 
 
-def _fit(file: _File, law: LawSpec) -> FitSpec:
+def _fit(file: ModelFile, law: LawSpec) -> FitSpec:
     table = file.table("fit")
     if not table:
         return FitSpec()
@@ -657,7 +659,7 @@ def _fit(file: _File, law: LawSpec) -> FitSpec:
     return FitSpec(fixed, shared, bounds, strategy, initial)
 
 
-def _bands(file: _File, law: LawSpec) -> tuple[str, ...]:
+def _bands(file: ModelFile, law: LawSpec) -> tuple[str, ...]:
     outputs = list(law.outputs())
     table = file.table("uncertainty")
     file.unknown_keys(table, {"bands"}, "uncertainty")
@@ -672,10 +674,27 @@ def _bands(file: _File, law: LawSpec) -> tuple[str, ...]:
 # --------------------------------------------------------------------------- composed model
 
 
-def read_model(path: Path) -> ModelSpec:
-    """Read a composed model file and the mechanics and law files it names."""
+@dataclass(frozen=True)
+class ComposedFile:
+    """The ``[model]`` table of a composed model file, checked: ``file`` (its
+    :class:`ModelFile`), ``name``, ``title`` and the resolved ``mechanics`` and ``friction``
+    paths (files that exist). Shared by the symbolic and the matrix readers."""
+
+    file: ModelFile
+    name: str
+    title: str
+    mechanics: Path
+    friction: Path
+
+    @property
+    def path(self) -> Path:
+        return self.file.path
+
+
+def read_composed(path: Path) -> ComposedFile:
+    """Read and check the ``[model]`` table of a composed model file (not the files it names)."""
     path = Path(path).resolve()
-    file = _File(path, read_toml(path))
+    file = ModelFile(path, read_toml(path))
     if "model" not in file.doc and ("mechanics" in file.doc or "law" in file.doc):
         kind = "mechanics" if "mechanics" in file.doc else "friction-law"
         raise file.fail("model", f"this is a {kind} file; load a composed model file with a [model] table "
@@ -686,15 +705,17 @@ def read_model(path: Path) -> ModelSpec:
     name = file.ident(file.text(head, "name", "model"), "model.name", ascii_only=True)
     if name in RESERVED_MODEL_NAMES:
         raise file.fail("model.name", f"{name!r} is reserved (the eigen kernel's file name); choose another name")
-    mech_path = _beside(file, head, "mechanics")
-    law_path = _beside(file, head, "friction")
-    mechanics = read_mechanics(mech_path)
-    law = read_law(law_path)
-    _check_composition(file, mechanics, law)
-    _check_similarity_complete(law)
+    return ComposedFile(file, name, file.text(head, "title", "model", False, name), _beside(file, head, "mechanics"),
+                        _beside(file, head, "friction"))
 
-    parameters = dict(mechanics.parameters)
-    parameters.update(law.parameters)
+
+def composed_parameters(composed: ComposedFile, mechanics: dict[str, Parameter],
+                        law: dict[str, Parameter]) -> tuple[dict[str, Parameter], dict[str, float]]:
+    """The composed model's parameters (mechanics first, then law) with its ``[defaults]``
+    applied, and those overrides (name -> value)."""
+    file = composed.file
+    parameters = dict(mechanics)
+    parameters.update(law)
     overrides = {}
     for pname, value in file.table("defaults").items():
         where = f"defaults.{pname}"
@@ -703,12 +724,23 @@ def read_model(path: Path) -> ModelSpec:
         overrides[pname] = file.number(value, where)
         old = parameters[pname]
         parameters[pname] = Parameter(old.name, overrides[pname], old.unit, old.description, file.source)
-    files = (path, mech_path, law_path)
-    return ModelSpec(name, file.text(head, "title", "model", False, name), path, files, spec_hash(files), mechanics,
-                     law, parameters, overrides, file.doc)
+    return parameters, overrides
 
 
-def _beside(file: _File, head: dict, key: str) -> Path:
+def read_model(path: Path) -> ModelSpec:
+    """Read a composed model file and the mechanics and law files it names."""
+    composed = read_composed(path)
+    mechanics = read_mechanics(composed.mechanics)
+    law = read_law(composed.friction)
+    _check_composition(mechanics, law)
+    check_similarity_complete(law)
+    parameters, overrides = composed_parameters(composed, mechanics.parameters, law.parameters)
+    files = (composed.path, composed.mechanics, composed.friction)
+    return ModelSpec(composed.name, composed.title, composed.path, files, spec_hash(files), mechanics, law,
+                     parameters, overrides, composed.file.doc)
+
+
+def _beside(file: ModelFile, head: dict, key: str) -> Path:
     relative = file.text(head, key, "model")
     target = (file.path.parent / relative).resolve()
     if not target.is_file():
@@ -716,27 +748,40 @@ def _beside(file: _File, head: dict, key: str) -> Path:
     return target
 
 
-def _check_composition(file: _File, mechanics: MechanicsSpec, law: LawSpec) -> None:
-    law_file = _File(law.path, law.document)
-    missing = [q for q in law.inputs if q not in mechanics.contact]
+def check_law_inputs(law: LawSpec, mechanics_name: str, mechanics_file: str, provided, where: str = "") -> None:
+    """Every input of the law is among the ``provided`` contact quantities of the mechanics
+    (one line naming the law file). ``where``: the table the mechanics provides them in,
+    for the message (e.g. " in [contact]")."""
+    missing = [q for q in law.inputs if q not in provided]
     if missing:
-        provided = ", ".join(mechanics.contact) or "none"
-        raise law_file.fail("law.inputs", f"the law uses contact quantity {missing[0]!r} which mechanics "
-                                          f"{mechanics.name!r} ({mechanics.path.name}) does not provide "
-                                          f"(provides: {provided})")
+        shown = ", ".join(provided) or "none"
+        raise ModelFile(law.path, law.document).fail(
+            "law.inputs", f"the law uses contact quantity {missing[0]!r} which mechanics {mechanics_name!r} "
+                          f"({mechanics_file}) does not provide{where} (provides: {shown})")
+
+
+def check_law_names(law: LawSpec, mechanics_name: str, names: set[str]) -> None:
+    """No parameter, definition or state of the law clashes with the mechanics' ``names``."""
+    law_file = ModelFile(law.path, law.document)
+    for kind, declared in (("parameter", law.parameters), ("definition", law.definitions),
+                           ("state", [s.name for s in law.states])):
+        for name in declared:
+            if name in names:
+                raise law_file.fail(f"{kind}s.{name}", f"{kind} {name!r} clashes with a name of mechanics "
+                                                       f"{mechanics_name!r}")
+
+
+def _check_composition(mechanics: MechanicsSpec, law: LawSpec) -> None:
+    names = (set(mechanics.parameters) | set(mechanics.definitions) | {c.name for c in mechanics.coordinates}
+             | {a.name for a in mechanics.algebraic} | set(mechanics.contact))
+    check_law_inputs(law, mechanics.name, mechanics.path.name, list(mechanics.contact))
     if not mechanics.coefficient:
         raise ModelFileError(f"key 'friction.coefficient': mechanics {mechanics.name!r} declares no friction "
                              "coefficient for the law to supply", source=str(mechanics.path))
-    mech_names = (set(mechanics.parameters) | set(mechanics.definitions) | {c.name for c in mechanics.coordinates}
-                  | {a.name for a in mechanics.algebraic})
-    for kind, names in (("parameter", law.parameters), ("definition", law.definitions),
-                        ("state", [s.name for s in law.states])):
-        for name in names:
-            if name in mech_names or (name in mechanics.contact):
-                raise law_file.fail(f"{kind}s.{name}" if kind != "definition" else f"definitions.{name}",
-                                    f"{kind} {name!r} clashes with a name of mechanics {mechanics.name!r}")
+    check_law_names(law, mechanics.name, names)
+    law_file = ModelFile(law.path, law.document)
     reserved = reserved_names(mechanics, law)
-    mech_file = _File(mechanics.path, mechanics.document)
+    mech_file = ModelFile(mechanics.path, mechanics.document)
     for owner, key, name in _declared(mechanics, law):
         if name in reserved:
             where = mech_file if owner == "mechanics" else law_file
@@ -779,14 +824,14 @@ def _declared(mechanics: MechanicsSpec, law: LawSpec):
         yield "law", f"states.{st.name}", st.name
 
 
-def _check_similarity_complete(law: LawSpec) -> None:
+def check_similarity_complete(law: LawSpec) -> None:
     """Every law parameter must have its similarity exponents (checked after the
     composition, so a name clash is reported first)."""
     if law.similarity is None:
         return
     missing = [p for p in law.parameters if p not in law.similarity.exponents]
     if missing:
-        raise _File(law.path, law.document).fail(
+        raise ModelFile(law.path, law.document).fail(
             "similarity.exponents", f"parameter {missing[0]!r} has no exponents (every parameter must be declared; "
                                     "write {} for one that does not change)")
 
