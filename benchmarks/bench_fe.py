@@ -1,22 +1,35 @@
-"""M0 disc brake (4669 DOF): full CEA, POD reduction and the (Omega, mu) stability map.
+"""M0 disc brake (4669 DOF): the acceptance items of the FE issue, each PASS or FAIL.
 
-Measures, on this machine and in this run (medians of --repeat runs where timed):
+Measures, on this machine and in this run (the load average is printed at the start and
+the end; times are medians of --repeat runs where timed):
 
-* full solve at Omega = 4 pi, region -50 < Re < 1000, 0 < Im < 40000: time, shifts,
-  solves, coverage; every eigenvalue with Re > 0 and its stability under a change of
-  shifts (k = 16, 24, 32 per shift, another start vector);
-* POD reduction from 3 speed snapshots (Omega = 2 pi, 5 pi, 8 pi): reduction time, d,
-  the singular-value error estimate, reduced time per point, relative eigenvalue error
-  (max over region eigenvalues, relative to the largest modulus) and stability verdict
-  at three held-back speeds (3 pi, 4 pi, 7 pi), and the speed-up per point;
-* a 50 x 50 (Omega, mu) stability map with a reduced model from snapshots over speed and
-  coefficient, checked against full solves at three map points;
+1. full solve at Omega = 4 pi, region -50 < Re < 1000, 0 < Im < 40000: time (<= 7 s);
+   every eigenvalue with Re > 0, listed, and its largest relative change under other
+   shifts (k = 16 and 32 eigenvalues per shift, other start vectors; <= 1e-8);
+2. POD reduction from 3 speed snapshots (Omega = 2 pi, 5 pi, 8 pi): reduction time
+   (<= 20 s); relative eigenvalue error (max over region eigenvalues, relative to the
+   largest modulus) at three held-back speeds (3 pi, 4 pi, 7 pi; <= 1e-6); the same
+   stability verdict; the speed-up per point of the batched reduced model over the full
+   solve (>= 50x);
+3. a 50 x 50 (Omega, mu) stability map (Omega in [2 pi, 8 pi], mu in [0.2, 0.6]) within
+   2 minutes from scratch: the map's reduced model reuses the 3 speed snapshots of item 2
+   and adds 2 full solves across the coefficient (Omega = 5 pi, mu = 0.2 and 0.6); a
+   second-level reduction over a 5 x 5 grid of that model's own eigenvectors and a
+   truncation to --map-dimension make each point cheap; the batched reduced eigenvalues
+   run in two threads (BLAS at one thread each). "From scratch" adds item 2's reduction
+   time. The map model is checked against full solves at three points off the grid;
+4. P(stable) of M0 for the default friction procedure (``modelgen run`` with the Coulomb
+   law on the built-in synthetic procedure, 461 applications; Omega fixed at its default
+   4 pi): the coefficient mu scales the friction matrices KR and DR by mu/mu_ref with
+   mu_ref = 0.4, the coefficient the matrices are ASSUMED to be built with (the source
+   does not state it). PASS when the study's reduced model agrees with the held-back full
+   solves on every verdict.
 
-printed against the published table (Graebner et al., ZAMM 2016, Table 2; MATLAB,
-4-core i7): full 7.1 s per Omega; POD (5 snapshots, d = 75) 17.3 s to reduce, 0.07 s per
-Omega, relative error <~ 1e-6. Needs the M0 matrices (see modelgen/fe/m0.py). Usage::
+Published for comparison (Graebner et al., ZAMM 2016, Table 2; MATLAB, 4-core i7): full
+7.1 s per Omega; POD (5 snapshots, d = 75) 17.3 s to reduce, 0.07 s per Omega, relative
+error <~ 1e-6. Needs the M0 matrices (see modelgen/fe/m0.py). Usage::
 
-    python benchmarks/bench_fe.py [--repeat 3] [--map 50] [--out DIR]
+    python benchmarks/bench_fe.py [--repeat 3] [--map 50] [--map-dimension 100] [--out DIR] [--skip-study]
 """
 
 from __future__ import annotations
@@ -38,10 +51,130 @@ from modelgen.fe.stability import map_figure, stability_map
 PI = np.pi
 REGION = (-50.0, 1000.0, 0.0, 40000.0)
 PUBLISHED = {"full": 7.1, "reduce": 17.3, "per_point": 0.07}
+TARGETS = {"full": 7.0, "change": 1e-8, "reduce": 20.0, "error": 1e-6, "speedup": 50.0, "map": 120.0}
 
 
 def load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def verdict(ok: bool) -> str:
+    return "PASS" if ok else "FAIL"
+
+
+def full_solve(model, repeat: int) -> dict:
+    full = model.evaluator()
+    at = {"Omega": 4 * PI}
+    times, result = [], None
+    for _ in range(repeat):
+        t, result = timed(lambda: full.solve(at, REGION)[0])
+        times.append(t)
+    runs = ", ".join(f"{x:.2f}" for x in times)
+    print(f"\nfull solve, Omega = 4 pi: {statistics.median(times):.2f} s (runs {runs}); "
+          f"{len(result.shifts)} shifts, {result.solves} solves, {result.eigenvalues.size} eigenvalues in the region, "
+          f"coverage {100 * result.coverage:.1f} % ({'complete' if result.complete else 'INCOMPLETE'}), max residual "
+          f"{result.residuals.max():.1e}, rejected {result.rejected}")
+    variants = [model.evaluator(options=CEAOptions(per_shift=k, seed=seed)).solve(at, REGION)[0]
+                for k, seed in ((16, 1), (32, 2))]
+    unstable = result.eigenvalues[result.eigenvalues.real > 0]
+    print("eigenvalues with Re > 0 (1/s, rad/s, Hz) and their largest relative change under other shifts:")
+    worst = 0.0
+    for lam in unstable:
+        change = max(np.abs(v.eigenvalues - lam).min() / abs(lam) for v in variants)
+        worst = max(worst, change)
+        print(f"  {lam.real:12.6f} {lam.imag:+14.6f}j  f = {lam.imag / (2 * PI):9.2f} Hz  change {change:.1e}")
+    print(f"  shifts: k = 24: {len(result.shifts)}, k = 16: {len(variants[0].shifts)}, k = 32: "
+          f"{len(variants[1].shifts)}; worst relative change {worst:.1e}")
+    complete = result.complete and all(v.complete for v in variants)
+    return {"time": statistics.median(times), "unstable": unstable, "worst": worst, "complete": complete,
+            "evaluator": full}
+
+
+def speed_reduction(model, full, repeat: int) -> dict:
+    t_reduce, reduced = timed(lambda: model.reduced({"Omega": [2 * PI, 5 * PI, 8 * PI]}, REGION))
+    basis = reduced.basis
+    print(f"\nPOD from 3 speed snapshots: {t_reduce:.2f} s (snapshots {basis.seconds['snapshots']:.2f} s, "
+          f"SVD {basis.seconds['svd']:.2f} s, projection {basis.seconds['projection']:.2f} s); {basis.vectors} "
+          f"snapshot vectors, d = {reduced.d}, error estimate sigma_d+1/sigma_1 = {basis.error_estimate:.1e}")
+    held = {"Omega": np.array([3 * PI, 4 * PI, 7 * PI])}
+    checks = compare(reduced, full, held, REGION)
+    for c, omega in zip(checks, held["Omega"]):
+        print(f"  held-back Omega = {omega / PI:.0f} pi: relative error {c['error']:.1e}, {c['n_full']} eigenvalues "
+              f"(missing {c['missing']}, extra {c['extra']}), stable full/reduced {c['stable_full']}/"
+              f"{c['stable_reduced']}, max Re {c['max_real_full']:.4f} / {c['max_real_reduced']:.4f}")
+    points = {"Omega": np.linspace(2 * PI, 8 * PI, 40)}
+    per_point = statistics.median(timed(lambda: reduced.eigenvalues(points, REGION))[0]
+                                  for _ in range(repeat)) / 40
+    print(f"  reduced time per point {1e3 * per_point:.1f} ms (batch of 40, {reduced.threads} threads)")
+    return {"time": t_reduce, "reduced": reduced, "error": max(c["error"] for c in checks),
+            "same": all(c["stable_full"] == c["stable_reduced"] and not c["missing"] for c in checks),
+            "per_point": per_point}
+
+
+def stability_map_of(model, full, reduced, n: int, dimension: int, out: str | None) -> dict:
+    grid = {"Omega": np.linspace(2 * PI, 8 * PI, n), "mu": np.linspace(0.2, 0.6, n)}
+
+    def build():
+        wide = model.reduced({"Omega": [5 * PI], "mu": [0.2, 0.6]}, REGION, reuse=reduced)
+        X, Y = np.meshgrid(np.linspace(2 * PI, 8 * PI, 5), np.linspace(0.2, 0.6, 5), indexing="ij")
+        compact = wide.compressed({"Omega": X.reshape(-1), "mu": Y.reshape(-1)}, tol=1e-5)
+        return wide, compact, compact.with_dimension(min(dimension, compact.d))
+
+    t_build, (wide, compact, map_model) = timed(build)
+    t_map, smap = timed(lambda: stability_map(map_model, grid, REGION))
+    print(f"\n{n} x {n} (Omega, mu) map: reduced model from the 3 speed snapshots (reused) + 2 full solves across mu "
+          f"(d = {wide.d}), compressed over 5 x 5 sets (d = {compact.d}), truncated to d = {map_model.d}: "
+          f"{t_build:.2f} s (new snapshots {wide.basis.seconds['snapshots']:.2f} s, compression "
+          f"{compact.basis.seconds['compression']:.2f} s); map {t_map:.2f} s ({1e3 * t_map / n ** 2:.1f} ms per point, "
+          f"{map_model.threads} threads); stable at {100 * smap.stable_fraction:.1f} % of the grid; unstable modes at "
+          f"{', '.join(f'{f:.0f}' for f in np.unique(np.round(smap.unstable_frequencies(), -2)))} Hz (to 100 Hz)")
+    check = {"Omega": np.array([2.7 * PI, 4.4 * PI, 6.9 * PI]), "mu": np.array([0.27, 0.51, 0.33])}
+    worst = 0.0
+    for c in compare(map_model, full, check, REGION):
+        worst = max(worst, c["error"])
+        print(f"  map model vs full off the grid: relative error {c['error']:.1e}, missing {c['missing']}, extra "
+              f"{c['extra']}, stable full/reduced {c['stable_full']}/{c['stable_reduced']}, max Re "
+              f"{c['max_real_full']:.3f} / {c['max_real_reduced']:.3f}")
+    if out:
+        os.makedirs(out, exist_ok=True)
+        with open(os.path.join(out, "m0_stability_map.png"), "wb") as handle:
+            handle.write(map_figure(smap, "M0: max Re λ over disc speed and friction coefficient"))
+    return {"build": t_build, "map": t_map, "error": worst}
+
+
+def default_study(path) -> dict:
+    from modelgen.fe.study import FEStudyOptions
+    from modelgen.uq.progress import Stages
+    from modelgen.uq.study import StudyOptions, run_study
+
+    stages = Stages()
+    t, result = timed(lambda: run_study(None, options=StudyOptions(models=(str(path),), fe=FEStudyOptions()),
+                                        stages=stages))
+    name, = result.models
+    r = result.summary["results"][name]
+    fe = r["fe"]
+    red = fe["reduced"]
+    check = red["check"]
+    p = r["p_stable"]
+    print(f"\ndefault procedure, Coulomb law, Omega = 4 pi: {r['n_applications']} applications ({r['n_failed']} "
+          f"excluded), {fe['sets']} sets in {t:.1f} s; reduced model from {len(red['snapshots'])} full solves "
+          f"(d = {red['first_level']['dimension']}), compressed over {red['compression_points']} sets to "
+          f"d = {red['dimension']}, {1e3 * red['seconds_per_set']:.1f} ms per set")
+    lo, hi = red["coefficient_range"]
+    enters = ", ".join(fe["coefficient"]["enters"])
+    print(f"  operating coefficient of the sets {lo:.3f} … {hi:.3f}; enters as {enters}; "
+          f"assumptions: {' '.join(fe['coefficient']['assumptions'])}")
+    for c in check["points"]:
+        print(f"  held-back set mu = {c['mu']:.4f}: relative error {c['error']:.1e}, max Re full/reduced "
+              f"{c['max_real_full']:.4f} / {c['max_real_reduced']:.4f}, stable "
+              f"{c['stable_full']}/{c['stable_reduced']}")
+    print(f"  P(stable) = {p['nominal']:.4f} [{p['min']:.4f}, {p['max']:.4f}] (alpha = 0); {check['near_boundary']} "
+          f"sets closer to max Re = 0 than the measured max-Re error {check['max_real_error_max']:.2g} 1/s")
+    modes = sorted(fe["unstable_modes"], key=lambda m: -m["applications"])[:6]
+    print("  unstable modes (most applications first): " + "; ".join(
+        f"{m['frequency_hz']['median']:.0f} Hz in {m['applications']} (growth median {m['growth_rate']['median']:.3g}"
+        " 1/s)" for m in modes))
+    return {"p": p, "check": check, "time": t}
 
 
 def main():
@@ -50,88 +183,61 @@ def main():
     ap.add_argument("--map", type=int, default=50, help="points per axis of the stability map")
     ap.add_argument("--map-dimension", type=int, default=100, help="basis dimension of the map's reduced model")
     ap.add_argument("--out", default=None, help="folder for the map figure (PNG)")
+    ap.add_argument("--skip-study", action="store_true", help="leave out item 4 (the study, a few minutes)")
     args = ap.parse_args()
     folder = m0.locate()
     if folder is None:
         raise SystemExit("M0 matrices not found: set MODELGEN_M0_DIR (see modelgen/fe/m0.py)")
+    start_load = load()
+    print(f"load average at start: {start_load}  ({os.cpu_count()} CPUs; timings are medians of {args.repeat})")
     work = tempfile.mkdtemp(prefix="bench_fe_")
-    print(f"load average at start: {load()}  (2 cores; timings are medians of {args.repeat})")
-    t_load, model = timed(lambda: modelgen.load_model(m0.write_model(folder, work)))
+    path = m0.write_model(folder, work)
+    t_load, model = timed(lambda: modelgen.load_model(path))
     print(f"M0: n = {model.system.n}, matrices read and checked in {t_load:.2f} s")
 
-    full = model.evaluator()
-    at = {"Omega": 4 * PI}
-    times, result = [], None
-    for _ in range(args.repeat):
-        t, out = timed(lambda: full.solve(at, REGION)[0])
-        times.append(t)
-        result = out
-    t_full = statistics.median(times)
-    print(f"\nfull solve, Omega = 4 pi: {t_full:.2f} s (runs {', '.join(f'{x:.2f}' for x in times)}); "
-          f"{len(result.shifts)} shifts, {result.solves} solves, {result.eigenvalues.size} eigenvalues in the "
-          f"region, coverage {100 * result.coverage:.1f} % ({'complete' if result.complete else 'INCOMPLETE'}), "
-          f"max residual {result.residuals.max():.1e}, rejected {result.rejected}")
-    unstable = result.eigenvalues[result.eigenvalues.real > 0]
-    variants = []
-    for k, seed in ((16, 1), (32, 2)):
-        ev = model.evaluator(options=CEAOptions(per_shift=k, seed=seed))
-        other = ev.solve(at, REGION)[0]
-        variants.append((k, other))
-    print("eigenvalues with Re > 0 (1/s, rad/s, Hz), and the largest relative change under other shifts:")
-    worst = 0.0
-    for lam in unstable:
-        change = max(np.abs(v.eigenvalues - lam).min() / abs(lam) for _, v in variants)
-        worst = max(worst, change)
-        print(f"  {lam.real:12.6f} {lam.imag:+14.6f}j  f = {lam.imag / (2 * PI):9.2f} Hz  change {change:.1e}")
-    print(f"  shifts k = 16: {len(variants[0][1].shifts)}, k = 32: {len(variants[1][1].shifts)}; "
-          f"worst relative change {worst:.1e} (target 1e-8)")
+    a = full_solve(model, args.repeat)
+    b = speed_reduction(model, a["evaluator"], args.repeat)
+    c = stability_map_of(model, a["evaluator"], b["reduced"], args.map, args.map_dimension, args.out)
+    d = None if args.skip_study else default_study(path)
+    end_load = load()
 
-    snapshots = {"Omega": [2 * PI, 5 * PI, 8 * PI]}
-    t_reduce, reduced = timed(lambda: model.reduced(snapshots, REGION))
-    basis = reduced.basis
-    print(f"\nPOD from 3 speed snapshots: {t_reduce:.2f} s (snapshots {basis.seconds['snapshots']:.2f} s, "
-          f"SVD {basis.seconds['svd']:.2f} s, projection {basis.seconds['projection']:.2f} s); "
-          f"{basis.vectors} snapshot vectors, d = {reduced.d}, error estimate sigma_d+1/sigma_1 = "
-          f"{basis.error_estimate:.1e}")
-    held = {"Omega": np.array([3 * PI, 4 * PI, 7 * PI])}
-    for c, omega in zip(compare(reduced, full, held, REGION), held["Omega"]):
-        print(f"  held-back Omega = {omega / PI:.0f} pi: relative error {c['error']:.1e}, "
-              f"{c['n_full']} eigenvalues (missing {c['missing']}, extra {c['extra']}), stable full/reduced "
-              f"{c['stable_full']}/{c['stable_reduced']}, max Re {c['max_real_full']:.4f} / "
-              f"{c['max_real_reduced']:.4f}")
-    points = {"Omega": np.linspace(2 * PI, 8 * PI, 40)}
-    t_batch = statistics.median(timed(lambda: reduced.eigenvalues(points, REGION))[0] for _ in range(args.repeat))
-    per_point = t_batch / 40
-    print(f"  reduced time per point {1e3 * per_point:.1f} ms (batch of 40); speed-up vs full "
-          f"{t_full / per_point:.0f}x (target >= 50x)")
-
-    n = args.map
-    t_map_reduce, map_model = timed(lambda: model.reduced({"Omega": [2 * PI, 5 * PI, 8 * PI], "mu": [0.2, 0.6]},
-                                                          REGION, keep="region", dimension=args.map_dimension))
-    grid = {"Omega": np.linspace(2 * PI, 8 * PI, n), "mu": np.linspace(0.2, 0.6, n)}
-    t_map, smap = timed(lambda: stability_map(map_model, grid, REGION))
-    print(f"\n{n} x {n} (Omega, mu) map: reduced model (3 x 2 snapshots, region vectors, d = {map_model.d}, "
-          f"estimate {map_model.basis.error_estimate:.1e}) in {t_map_reduce:.2f} s, "
-          f"map in {t_map:.2f} s, total {t_map_reduce + t_map:.2f} s (target <= 120 s); stable at "
-          f"{100 * smap.stable_fraction:.1f} % of the grid; unstable modes at "
-          f"{', '.join(f'{f:.0f}' for f in np.unique(np.round(smap.unstable_frequencies(), -2)))} Hz (to 100 Hz)")
-    check = {"Omega": np.array([2.7 * PI, 4.4 * PI, 6.9 * PI]), "mu": np.array([0.27, 0.51, 0.33])}
-    for c in compare(map_model, full, check, REGION):
-        print(f"  map model vs full off the grid: relative error {c['error']:.1e}, missing {c['missing']}, extra "
-              f"{c['extra']}, stable full/reduced {c['stable_full']}/{c['stable_reduced']}")
-    if args.out:
-        os.makedirs(args.out, exist_ok=True)
-        with open(os.path.join(args.out, "m0_stability_map.png"), "wb") as handle:
-            handle.write(map_figure(smap, "M0: max Re λ over disc speed and friction coefficient"))
-
+    speedup = a["time"] / b["per_point"]
+    scratch = b["time"] + c["build"] + c["map"]
+    rows = [
+        (a["time"] <= TARGETS["full"] and a["complete"],
+         f"full solve at Omega = 4 pi in -50 < Re < 1000, 0 < Im < 40000: {a['time']:.2f} s (<= 7 s; published "
+         f"{PUBLISHED['full']} s)"),
+        (a["worst"] <= TARGETS["change"] and a["unstable"].size > 0,
+         f"{a['unstable'].size} eigenvalues with Re > 0 (listed above), stable to {a['worst']:.1e} relative under a "
+         f"change of shifts (<= 1e-8)"),
+        (b["time"] <= TARGETS["reduce"],
+         f"reduction from 3 speed snapshots: {b['time']:.2f} s (<= 20 s; published 17.3 s with 5 snapshots)"),
+        (b["error"] <= TARGETS["error"],
+         f"relative eigenvalue error at 3 held-back speeds: {b['error']:.1e} (<= 1e-6)"),
+        (b["same"], "same stability verdict (and no eigenvalue missing) at the held-back speeds"),
+        (speedup >= TARGETS["speedup"],
+         f"speed-up per point: {speedup:.0f}x ({1e3 * b['per_point']:.1f} ms vs {a['time']:.2f} s; >= 50x)"),
+        (scratch <= TARGETS["map"],
+         f"{args.map} x {args.map} (Omega, mu) map from scratch: {scratch:.1f} s (3-speed reduction {b['time']:.1f} s "
+         f"+ map model {c['build']:.1f} s + map {c['map']:.1f} s; <= 120 s); map model error off the grid "
+         f"{c['error']:.1e}"),
+    ]
+    if d is not None:
+        rows.append((d["check"]["verdicts_agree"],
+                     f"P(stable) of M0, default procedure, Coulomb, mu/mu_ref with mu_ref = 0.4 ASSUMED: "
+                     f"{d['p']['nominal']:.4f} [{d['p']['min']:.4f}, {d['p']['max']:.4f}] (alpha = 0); reduced model "
+                     f"error at held-back sets {d['check']['error_max']:.1e}, verdicts agree; {d['time']:.0f} s"))
+    print(f"\nACCEPTANCE (load average at start {start_load}, at end {end_load}; 2-core machine shared or not: "
+          "read absolute times with the load)")
+    for ok, text in rows:
+        print(f"  [{verdict(ok)}] {text}")
     print("\n| quantity | published (MATLAB, 4-core i7) | here | ratio here/published |")
     print("|---|---|---|---|")
-    print(f"| full solve per Omega | {PUBLISHED['full']} s | {t_full:.2f} s | {t_full / PUBLISHED['full']:.2f} |")
-    print(f"| POD reduce | {PUBLISHED['reduce']} s (5 snapshots, d = 75) | {t_reduce:.2f} s (3 snapshots, "
-          f"d = {reduced.d}) | {t_reduce / PUBLISHED['reduce']:.2f} |")
-    print(f"| reduced per Omega | {PUBLISHED['per_point']} s | {per_point:.3f} s | "
-          f"{per_point / PUBLISHED['per_point']:.2f} |")
-    print(f"\nload average at end: {load()}")
+    print(f"| full solve per Omega | {PUBLISHED['full']} s | {a['time']:.2f} s | {a['time'] / PUBLISHED['full']:.2f} |")
+    print(f"| POD reduce | {PUBLISHED['reduce']} s (5 snapshots, d = 75) | {b['time']:.2f} s (3 snapshots, "
+          f"d = {b['reduced'].d}) | {b['time'] / PUBLISHED['reduce']:.2f} |")
+    print(f"| reduced per Omega | {PUBLISHED['per_point']} s | {b['per_point']:.3f} s | "
+          f"{b['per_point'] / PUBLISHED['per_point']:.2f} |")
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ from modelgen.fe import coverage
 from modelgen.fe.cea import CEAOptions, in_region, solve_region
 from modelgen.fe.example import write_example
 from modelgen.fe.reduce import compare
-from modelgen.fe.stability import map_figure, stability_map, study_max_real
+from modelgen.fe.stability import map_figure, stability_map
 
 
 @pytest.fixture(scope="module")
@@ -111,7 +111,7 @@ def test_reduced_with_a_dynamic_law(example):
     assert max(x["error"] for x in c) < 1e-10
 
 
-def test_stability_map_figure_and_study_step(reduced):
+def test_stability_map_and_its_figure(reduced):
     smap = stability_map(reduced, {"Omega": np.linspace(30, 90, 4), "mu": np.linspace(0.0, 1.0, 5)})
     assert smap.max_real.shape == (4, 5)
     assert np.all(smap.max_real[:, 0] < 0) and np.all(smap.max_real[:, -1] > 0)
@@ -120,8 +120,6 @@ def test_stability_map_figure_and_study_step(reduced):
         {"Omega": np.repeat(smap.x, 5), "mu": np.tile(smap.y, 4)}))
     png = map_figure(smap)
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
-    out = study_max_real(reduced, [0.2, 0.7], band=([0.1, 0.6], [0.3, 0.9]))
-    assert out["min"][0] <= out["nominal"][0] <= out["max"][0] < 0 < out["max"][1]
 
 
 def test_full_solves_through_an_executor(example):
@@ -150,3 +148,19 @@ def test_exact_cover_test_agrees_with_dense_sampling():
             assert sampled  # the exact test never claims a cover that sampling refutes
     assert not coverage.uncovered_points(rect, [0.0 + 5j], [6.0])
     assert coverage.uncovered_points(rect, [0.0 + 2j, 0.0 + 8j], [3.0, 3.0])  # gap near Im = 5
+
+
+def test_reuse_and_compression_of_a_reduced_model(example, reduced):
+    model = example["coulomb"]
+    wider = model.reduced({"Omega": [120.0], "mu": [0.5]}, reuse=reduced)
+    assert len(wider.basis.points) == len(reduced.basis.points) + 1
+    assert wider.basis.vectors > reduced.basis.vectors and wider.d >= reduced.d
+    X, Y = np.meshgrid(np.linspace(30, 90, 3), np.linspace(0.0, 1.0, 3), indexing="ij")
+    points = {"Omega": X.reshape(-1), "mu": Y.reshape(-1)}
+    small = reduced.compressed(points, tol=1e-6)
+    assert small.d < reduced.d and small.basis.first_level["dimension"] == reduced.d
+    # at its own points the compressed model keeps the region eigenvalues of the first level
+    for a, b in zip(reduced.eigenvalues(points), small.eigenvalues(points)):
+        assert a.size == b.size and np.abs(a - b).max() / np.abs(a).max() < 1e-7
+    c = compare(small, model.evaluator(), {"Omega": [45.0], "mu": [0.7]})[0]
+    assert c["error"] < 1e-5 and c["stable_full"] == c["stable_reduced"]

@@ -11,19 +11,7 @@ import math
 import click
 
 from ..errors import UserError
-
-
-def _assignments(items) -> dict:
-    out = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep or not name:
-            raise UserError(f"--set expects NAME=VALUE, got {item!r}", source="--set")
-        try:
-            out[name.strip()] = float(value)
-        except ValueError:
-            raise UserError(f"--set {name}: {value!r} is not a number", source="--set") from None
-    return out
+from .options import parse_assignments
 
 
 @click.command("cea")
@@ -39,7 +27,7 @@ def command(model, assignments, region):
     if getattr(loaded, "kind", "") != "matrices":
         raise UserError("cea analyses matrix models (mechanics kind = \"matrices\"); use the Python API "
                         "for symbolic models", source=model)
-    result = loaded.evaluator("sparse").solve(_assignments(assignments), region)[0]
+    result = loaded.evaluator("sparse").solve(parse_assignments(assignments), region)[0]
     if result.method == "invalid":
         raise UserError(f"invalid parameter set: {result.reason}", source=model)
     click.echo(f"{loaded.name}: {result.eigenvalues.size} eigenvalues in the region "

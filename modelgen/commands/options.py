@@ -26,6 +26,10 @@ BOOTSTRAP = click.IntRange(1, 100_000)
 MONTE_CARLO = click.IntRange(0, 10_000_000)
 #: distinct fuzzy alpha-levels: a 2-D band is searched on (2 L - 1)^2 grid points per application
 MAX_ALPHAS = 11
+#: held-back full solves measuring a matrix model's reduced model in the study
+FE_CHECKS = click.IntRange(0, 50)
+#: points per axis of a matrix model's stability map in the study
+FE_MAP = click.IntRange(0, 200)
 #: waiting for a Dask scheduler to answer, s
 SCHEDULER_TIMEOUT = click.FloatRange(0.1, 600.0)
 _SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
@@ -79,6 +83,52 @@ def parse_models(text: str, option: str = "--models") -> tuple[str, ...]:
             raise UserError(f"{option}: {entry!r} is given twice")
         seen.add(entry)
     return tuple(entries)
+
+
+def _number(text: str, option: str, name: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise UserError(f"{option} {name}: {text.strip()!r} is not a number") from None
+    if not math.isfinite(value):
+        raise UserError(f"{option} {name}: {text.strip()!r} is not a finite number")
+    return value
+
+
+def _name_and_value(item: str, option: str, form: str) -> tuple[str, str]:
+    name, sep, value = item.partition("=")
+    name = name.strip()
+    if not sep or not name or not value.strip():
+        raise UserError(f"{option} expects {form}, got {item!r}")
+    return name, value
+
+
+def parse_assignments(items, option: str = "--set") -> dict[str, float]:
+    """Repeated ``NAME=VALUE`` options as name -> finite float; a name given twice is refused."""
+    out: dict[str, float] = {}
+    for item in items:
+        name, value = _name_and_value(item, option, "NAME=VALUE")
+        if name in out:
+            raise UserError(f"{option} {name}: given twice")
+        out[name] = _number(value, option, name)
+    return out
+
+
+def parse_ranges(items, option: str = "--range") -> dict[str, tuple[float, float]]:
+    """Repeated ``NAME=LO:HI`` options as name -> (lo, hi), finite with lo < hi."""
+    out: dict[str, tuple[float, float]] = {}
+    for item in items:
+        name, value = _name_and_value(item, option, "NAME=LO:HI")
+        lo, sep, hi = value.partition(":")
+        if not sep:
+            raise UserError(f"{option} {name}: expected LO:HI, got {value.strip()!r}")
+        bounds = (_number(lo, option, name), _number(hi, option, name))
+        if not bounds[0] < bounds[1]:
+            raise UserError(f"{option} {name}: LO must be below HI, got {value.strip()!r}")
+        if name in out:
+            raise UserError(f"{option} {name}: given twice")
+        out[name] = bounds
+    return out
 
 
 def load_models(names, option: str = "--models") -> dict:

@@ -42,9 +42,22 @@ from .reading import read_options, reader_options
               type=click.Choice(["auto", "equation-error", "algebraic", "output-error"]),
               help="Identification strategy for every law (auto: from each law and the data).")
 @reader_options
+@click.option("--set", "assignments", multiple=True, metavar="NAME=VALUE",
+              help="Matrix (FE) models: hold a mechanics parameter at VALUE (repeatable), e.g. Omega=12.57.")
+@click.option("--range", "ranges", multiple=True, metavar="NAME=LO:HI",
+              help="Matrix (FE) models: an aleatory operating range (repeatable): every application is evaluated "
+                   "at its own value, uniform on [LO, HI]; replaces the mechanics file's [analysis] ranges.")
+@click.option("--fe-solver", type=click.Choice(["reduced", "full"]), default="reduced", show_default=True,
+              help="Matrix models: a POD-reduced model built over the range the data need, its error measured "
+                   "by held-back full solves (reduced), or a full CEA per set over the executor (full).")
+@click.option("--fe-checks", type=opt.FE_CHECKS, default=3, show_default=True,
+              help="Matrix models: held-back full solves that measure the reduced model's error.")
+@click.option("--fe-map", type=opt.FE_MAP, default=25, show_default=True,
+              help="Matrix models: points per axis of the stability map (0: no map).")
 @click.option("--quiet", is_flag=True, help="No progress output.")
 def command(data, columns, models, out_dir, seed, workers, scheduler, scheduler_timeout, mc, alphas, n_boot,
-            bootstrap_method, backend, refine, fit_strategy, contact, max_gap, force_offset, quiet):
+            bootstrap_method, backend, refine, fit_strategy, contact, max_gap, force_offset, assignments, ranges,
+            fe_solver, fe_checks, fe_map, quiet):
     """Probability of stability of the brake model per friction model, as a fuzzy number.
 
     Identifies each friction law per application, propagates the aleatory spread (empirical
@@ -65,20 +78,23 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, scheduler_
     address = opt.scheduler_address(scheduler)
     column_map = parse_column_mapping(columns) or None
     reading = read_options(contact, max_gap, force_offset)
-    opt.load_models(names)
+    fe = _fe_options(assignments, ranges, fe_solver, fe_checks, fe_map)
+    loaded = opt.load_models(names)
     fit_options = {"refine": True} if refine else {}
     if fit_strategy != "auto":
         fit_options["strategy"] = fit_strategy
     options = StudyOptions(models=names, alphas=alpha_levels, seed=seed, n_boot=n_boot,
                            bootstrap_method=bootstrap_method, mc=mc, backend=backend,
-                           fit_options=fit_options or None, read_options=reading)
+                           fit_options=fit_options or None, read_options=reading, fe=fe)
+    from .. import registry
+    from ..uq.study import check_matrix_options
+
+    check_matrix_options({name: registry.model(given) for name, given in loaded.items()}, options)
     stages = Stages(quiet=quiet)
     with StagedFolder(out_dir, replaceable=is_output_file) as staging:
         with make_executor(workers=workers, scheduler=address, timeout=scheduler_timeout) as executor:
             result = run_study(data, column_map, options, executor, stages)
         with stages.stage("report"):
-            from .. import registry
-
             equations = {n: model_equations(registry.model(n)) for n in result.models}
             result.summary["provenance"]["timings"] = stages.timings
             write_outputs(result, staging.path, equations)
@@ -96,3 +112,12 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, scheduler_
             click.echo("data: the built-in synthetic procedure (demonstration numbers, not a measurement; "
                        "give yours with --data)")
         click.echo(f"report: {out_dir}/report.html  ({stages.timings['total']:.1f} s)")
+
+
+def _fe_options(assignments, ranges, solver, checks, points):
+    """The study's options for matrix models (None when none of them is given)."""
+    from ..fe.study import FEStudyOptions
+
+    values, spans = opt.parse_assignments(assignments), opt.parse_ranges(ranges)
+    options = FEStudyOptions(values=values, ranges=spans, solver=solver, checks=checks, map_points=points)
+    return options if options != FEStudyOptions() else None

@@ -135,6 +135,8 @@ def operating_point(model, backend: str = "auto") -> dict:
 
     from .. import registry
 
+    if getattr(model, "kind", "") == "matrices":
+        return _matrix_operating_point(model)
     symbolic = model.symbolic
     law = symbolic.friction_law
     if symbolic.operating_point is None:
@@ -156,6 +158,24 @@ def operating_point(model, backend: str = "auto") -> dict:
     out = {"inputs": inputs}
     if law.similarity is not None:
         out["q"] = float(matched_quantity(law)({k: np.float64(inputs[k]) for k in (s.name for s in law.inputs)}))
+    return out
+
+
+def _matrix_operating_point(model) -> dict:
+    """:func:`operating_point` of a matrix model: its ``[contact]`` operating values at the
+    default parameters (with the steady coefficient they imply)."""
+    from ..fe.evaluator import operating_values
+
+    law = model.law
+    values = operating_values(model, np.array([[v] for v in model.parameters.values()], dtype=np.float64))
+    inputs = {s.name: float(values[s.name][0]) for s in law.inputs}
+    bad = [k for k, v in inputs.items() if not np.isfinite(v)]
+    if bad:
+        raise UserError(f"the operating point of {model.name!r} at its default parameters is not valid "
+                        f"({bad[0]} is not finite)", source=str(model.spec.mechanics.path))
+    out = {"inputs": inputs}
+    if law.similarity is not None:
+        out["q"] = float(matched_quantity(law)({k: np.float64(v) for k, v in inputs.items()}))
     return out
 
 

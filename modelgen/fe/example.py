@@ -19,7 +19,9 @@ The structure (a few hundred DOF, lumped like a coarse FE mesh):
   each disc node) and a centrifugal softening ``Omega**2*KG`` (symmetric, negative
   semi-definite, on the disc's ``u``); sliding speed ``v_r = Omega*R`` with
   ``δv_r = s·ẋ``, ``s = -t``;
-* **damping**: Rayleigh ``alpha_R*M + beta_R*K0``.
+* **damping**: Rayleigh ``alpha_R*M + beta_R*K0``;
+* ``kappa_R`` (default 1) scales the circulatory term, ``kappa_R*mu*KR``: a composed file's
+  ``[defaults]`` or ``modelgen run --set kappa_R=...`` moves the flutter onset.
 
 Known properties (checked by the tests): with ``mu = 0`` every eigenvalue has a negative
 real part for every speed (M, K0 - Omega² KG positive definite, symmetric damping
@@ -55,6 +57,7 @@ R = {{ default = 0.15, unit = "m", description = "friction radius (v_r = Omega*R
 F_pre = {{ default = 2000.0, unit = "N", description = "normal preload of the pad" }}
 alpha_R = {{ default = 2.0, unit = "1/s", description = "Rayleigh mass-proportional damping" }}
 beta_R = {{ default = 2e-6, unit = "s", description = "Rayleigh stiffness-proportional damping" }}
+kappa_R = {{ default = 1.0, unit = "-", description = "scale of the circulatory friction stiffness" }}
 
 [friction]
 coefficient = "mu"
@@ -76,7 +79,7 @@ skew = ["DG"]
 [assembly]
 M = "M"
 D = "alpha_R*M + beta_R*K0 + Omega*DG"
-K = "K0 + mu*KR + Omega**2*KG"
+K = "K0 + kappa_R*mu*KR + Omega**2*KG"
 
 [contact.F_n]
 value = "F_pre"

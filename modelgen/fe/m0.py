@@ -55,6 +55,10 @@ K = "K1 + (mu/mu_ref)*KR + ((Omega/Omega_ref)**2 - 1)*KG"
 
 [analysis]
 region = [{region}]
+assumptions = [
+  "KR and DR hold Coulomb friction at the coefficient mu_ref the matrices were built with (not stated by the source).",
+  "mu_ref = 0.4 is assumed; a coefficient mu scales KR and DR by mu/mu_ref (contact pattern unchanged).",
+]
 
 [[validity]]
 condition = "Omega > 0"

@@ -19,6 +19,10 @@
    ``V^T K_k V`` (d x d), the contact rows ``n_k V``, ``s_k V`` and the force column
    ``V^T g_k``. A parameter set then costs the coefficients, a d x d assembly and one
    dense eigenvalue problem.
+4. **Compression** (optional, :meth:`ReducedEvaluator.compressed`): the POD of the reduced
+   model's own region eigenvectors at many parameter sets (dense eigenproblems, no full
+   solves) gives a smaller basis for the same region eigenvalues: the snapshot discs'
+   neighbours make the first basis robust, the second keeps what the region needs.
 
 The reduced evaluator solves, batched over sets, the first-order form
 ``y' = A y`` with ``y = (q, q', s)`` of the projected bordered QEP (``μ̃`` eliminated)::
@@ -65,6 +69,8 @@ class Basis:
     vectors: int
     seconds: dict = field(default_factory=dict)
     modes: np.ndarray | None = field(default=None, repr=False)  # every left singular vector (n, rank)
+    #: the snapshot eigenvectors per snapshot point (complex (n, m_i) each), for reuse
+    snapshot_vectors: list = field(default_factory=list, repr=False)
 
     @property
     def dimension(self) -> int:
@@ -78,7 +84,7 @@ class Basis:
         d = int(dimension)
         return Basis(self.modes[:, :d], sigma, float(sigma[d] / sigma[0]) if d < sigma.size else 0.0,
                      float(np.sqrt(np.sum(sigma[d:] ** 2) / np.sum(sigma ** 2))), self.points, self.vectors,
-                     dict(self.seconds), self.modes)
+                     dict(self.seconds), self.modes, self.snapshot_vectors)
 
 
 def snapshot_points(parameter_names, defaults, snapshots) -> np.ndarray:
@@ -130,22 +136,27 @@ def pod(vectors: list[np.ndarray], tol: float = 1e-5, dimension: int | None = No
 
 
 def reduce(model, snapshots, region=None, *, tol: float = 1e-5, dimension: int | None = None,
-           options: CEAOptions | None = None, executor=None, snapshot_region=None, keep: str = "found"):
+           options: CEAOptions | None = None, executor=None, snapshot_region=None, keep: str = "found",
+           reuse=None):
     """Build the :class:`ReducedEvaluator` of ``model`` (see module doc).
 
     ``region``: the reduced evaluator's default region (default: the model file's);
     ``snapshot_region``: where the snapshot solves look (default: ``region``);
     ``tol`` / ``dimension``: truncation; ``executor``: spreads the snapshot solves;
     ``keep``: ``"found"`` (every accepted eigenvector of the trusted discs) or ``"region"``
-    (only those in the snapshot region).
+    (only those in the snapshot region); ``reuse``: a reduced evaluator of the same model
+    whose snapshot vectors join the new ones (its full solves are not repeated).
     """
     if keep not in ("found", "region"):
         raise UserError(f"keep={keep!r}: choose 'found' or 'region'", source="reduced")
+    if reuse is not None and (reuse.model.spec.hash != model.spec.hash or not reuse.basis.snapshot_vectors):
+        raise UserError("reuse: a reduced evaluator of the same model (with its snapshot vectors) is needed",
+                        source="reduced")
     with blas_threads(1 if options is None else options.blas_threads):
-        return _reduce(model, snapshots, region, tol, dimension, options, executor, snapshot_region, keep)
+        return _reduce(model, snapshots, region, tol, dimension, options, executor, snapshot_region, keep, reuse)
 
 
-def _reduce(model, snapshots, region, tol, dimension, options, executor, snapshot_region, keep):
+def _reduce(model, snapshots, region, tol, dimension, options, executor, snapshot_region, keep, reuse):
     from .evaluator import SparseEvaluator
 
     full = SparseEvaluator(model, options)
@@ -161,14 +172,19 @@ def _reduce(model, snapshots, region, tol, dimension, options, executor, snapsho
     solved = time.perf_counter()
     n = model.system.n
     vectors = [r.found[:n] if keep == "found" else r.vectors[:n, r.eigenvalues.imag >= 0] for r in results]
+    points = [dict(zip(full.parameter_names, column)) for column in P.T]
+    if reuse is not None:
+        vectors = list(reuse.basis.snapshot_vectors) + vectors
+        points = list(reuse.basis.points) + points
     V, sigma, error, energy, modes = pod(vectors, tol, dimension)
     decomposed = time.perf_counter()
-    points = [dict(zip(full.parameter_names, column)) for column in P.T]
-    basis = Basis(V, sigma, error, energy, points, int(sum(v.shape[1] for v in vectors)), modes=modes)
+    basis = Basis(V, sigma, error, energy, points, int(sum(v.shape[1] for v in vectors)), modes=modes,
+                  snapshot_vectors=vectors)
     reduced = ReducedEvaluator(model, basis, region)
     basis.seconds = {"snapshots": solved - started, "svd": decomposed - solved,
                      "projection": time.perf_counter() - decomposed}
-    basis.snapshot_eigenvalues = [r.eigenvalues for r in results]
+    basis.snapshot_eigenvalues = (list(getattr(reuse.basis, "snapshot_eigenvalues", [])) if reuse is not None
+                                  else []) + [r.eigenvalues for r in results]
     return reduced
 
 
@@ -202,6 +218,36 @@ class ReducedEvaluator(MatrixEvaluator):
     def with_dimension(self, dimension: int) -> ReducedEvaluator:
         """The evaluator of the same snapshots truncated to ``dimension``."""
         return ReducedEvaluator(self.model, self.basis.truncated(dimension), self.region)
+
+    def compressed(self, points, tol: float = 1e-5, region=None) -> ReducedEvaluator:
+        """A second-level reduction: the POD (truncation ``tol``) of this model's own
+        eigenvectors in ``region`` (default: its region) at the parameter sets ``points``
+        (a mapping name -> scalar or (N,) array as for :meth:`eigenvalues`, or a list of
+        mappings), mapped back to the full coordinates. The eigenvectors cost dense eigenproblems of this model, not
+        full solves; the new basis spans what the region eigenvalues need over those sets
+        and drops the rest, so each set is cheaper. Measure the result with :func:`compare`
+        (between the points it interpolates, as any reduction).
+        """
+        region = resolve_region(region, self.region)
+        started = time.perf_counter()
+        P = (snapshot_points(self.parameter_names, self.defaults, points) if not isinstance(points, dict)
+             else self.parameter_array(points))
+        op = self.system.operating_point(P)
+        vectors = []
+        with blas_threads(self.blas_threads):
+            A, singular = self._state_matrices(P, op)
+            for i in np.flatnonzero(op.valid & ~singular):
+                lam, Y = np.linalg.eig(A[i])
+                vectors.append(self.basis.V @ Y[:self.d, in_region(lam, region) & (lam.imag >= 0)])
+        if not vectors:
+            raise UserError("compressed: no valid set among the points", source="reduced")
+        V, sigma, error, energy, modes = pod(vectors, tol)
+        seconds = {**self.basis.seconds, "compression": time.perf_counter() - started}
+        basis = Basis(V, sigma, error, energy, self.basis.points, int(sum(v.shape[1] for v in vectors)), seconds,
+                      modes, self.basis.snapshot_vectors)
+        basis.first_level = {"dimension": self.d, "error_estimate": self.basis.error_estimate,
+                             "vectors": self.basis.vectors, "points": int(P.shape[1])}
+        return ReducedEvaluator(self.model, basis, self.region)
 
     def matrices(self, params):
         """Reduced structural ``(M_r, D_r, K_r)``, each (N, d, d) (NaN for invalid sets)."""

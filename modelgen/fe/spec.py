@@ -11,7 +11,8 @@ A matrix mechanics file describes a linearised structure by FE matrices (see
     [assembly]    M, D, K: expressions affine in the matrices
     [friction]    coefficient = "mu"; force = affine vector expression (df/dmu, optional)
     [contact.Q]   value (operating point), displacement, velocity (row vectors; optional)
-    [analysis]    region = [re_lo, re_hi, im_lo, im_hi]   (optional default region)
+    [analysis]    region = [re_lo, re_hi, im_lo, im_hi] (default region); ranges = { name = [lo, hi] }
+                  (the study's aleatory operating ranges); assumptions = ["...", ...] (shown in reports)
     [[validity]]  conditions on parameters, definitions, the coefficient and contact values
 
 The composed model file is the same ``[model]`` file as for symbolic mechanics.
@@ -91,6 +92,10 @@ class MatrixMechanicsSpec:
     validity: tuple[Condition, ...]
     region: tuple[float, float, float, float] | None
     document: dict = field(repr=False, default_factory=dict)
+    #: ``[analysis] ranges``: parameter -> (lo, hi), the study's aleatory operating ranges
+    ranges: dict = field(default_factory=dict)
+    #: ``[analysis] assumptions``: statements the report shows beside the FE results
+    assumptions: tuple[str, ...] = ()
 
     def matrix_key(self, name: str) -> str:
         return f"matrices.{name}"
@@ -144,11 +149,11 @@ def read_matrix_mechanics(path: Path) -> MatrixMechanicsSpec:
     force = None
     if "force" in friction:
         force = _affine(file, friction["force"], "friction.force", scalars | set(contact), matrices)
-    region = _region(file)
+    region, ranges, assumptions = _analysis(file, parameters)
     validity = file.conditions(scalars | set(contact), set())
     return MatrixMechanicsSpec(name, file.text(head, "title", "mechanics", False, name), path, parameters,
                                definitions, matrices, symmetric, skew, tolerance, assembly, coefficient, force,
-                               contact, validity, region, file.doc)
+                               contact, validity, region, file.doc, ranges, assumptions)
 
 
 def _matrix_table(file: ModelFile, names: set[str]) -> dict[str, str]:
@@ -239,16 +244,32 @@ def _contact(file: ModelFile, scalars: set[str], names: set[str], matrices: dict
     return out
 
 
-def _region(file: ModelFile) -> tuple[float, float, float, float] | None:
+def _analysis(file: ModelFile, parameters: dict) -> tuple:
+    """``[analysis]``: the default region, the study's operating ranges and the assumptions."""
     table = file.table("analysis")
-    file.unknown_keys(table, {"region"}, "analysis")
-    if "region" not in table:
-        return None
-    value = table["region"]
-    if not isinstance(value, list) or len(value) != 4:
-        raise file.fail("analysis.region", "expected [re_lo, re_hi, im_lo, im_hi] (1/s, rad/s)")
-    numbers = tuple(file.number(item, "analysis.region") for item in value)
-    return check_region(numbers, source=file.source, key="analysis.region")
+    file.unknown_keys(table, {"region", "ranges", "assumptions"}, "analysis")
+    region = None
+    if "region" in table:
+        value = table["region"]
+        if not isinstance(value, list) or len(value) != 4:
+            raise file.fail("analysis.region", "expected [re_lo, re_hi, im_lo, im_hi] (1/s, rad/s)")
+        numbers = tuple(file.number(item, "analysis.region") for item in value)
+        region = check_region(numbers, source=file.source, key="analysis.region")
+    ranges = {}
+    for pname, value in file.table("analysis.ranges").items():
+        where = f"analysis.ranges.{pname}"
+        if pname not in parameters:
+            raise file.fail(where, f"unknown parameter {pname!r} (parameters: {', '.join(parameters)})")
+        if not isinstance(value, list) or len(value) != 2:
+            raise file.fail(where, "expected [lo, hi]")
+        lo, hi = (file.number(item, where) for item in value)
+        if not lo < hi:
+            raise file.fail(where, f"lower bound {lo:g} is not below the upper bound {hi:g}")
+        ranges[pname] = (lo, hi)
+    assumptions = table.get("assumptions", [])
+    if not isinstance(assumptions, list) or not all(isinstance(item, str) and item.strip() for item in assumptions):
+        raise file.fail("analysis.assumptions", "expected an array of non-empty strings")
+    return region, ranges, tuple(item.strip() for item in assumptions)
 
 
 def check_region(region, *, source: str = "region", key: str = "region") -> tuple[float, float, float, float]:

@@ -3,9 +3,9 @@
 :func:`stability_map` evaluates max Re λ (region eigenvalues) over a grid of two
 parameters (e.g. disc speed Ω × friction coefficient μ) in one batched call of any
 evaluator (the reduced one for speed), and lists the unstable modes (Re λ > 0) with their
-frequencies |Im λ|/2π in Hz. :func:`map_figure` draws it (PNG bytes, matplotlib Agg as in
-:mod:`modelgen.report.figures`). :func:`study_max_real` is the step the uncertainty study
-needs: per-application coefficients and their bands in, max Re out.
+frequencies |Im λ|/2π in Hz; :func:`coefficient_map` is the map the study draws (the
+first operating range × the friction coefficient over the range the applications span).
+:func:`map_figure` draws a map (PNG bytes, matplotlib Agg as in :mod:`modelgen.report.figures`).
 """
 
 from __future__ import annotations
@@ -58,19 +58,74 @@ def stability_map(evaluator, grid: dict, region=None, params: dict | None = None
         if name in grid:
             raise UserError(f"parameter {name!r} is both on the grid and fixed", source="stability_map")
     X, Y = np.meshgrid(xs, ys, indexing="ij")
-    started = time.perf_counter()
     region = region if region is not None else getattr(evaluator, "region", None)
-    lam = evaluator.eigenvalues({**fixed, xn: X.reshape(-1), yn: Y.reshape(-1)}, region)
+    return _evaluate_map(evaluator, (xn, yn), xs, ys, {**fixed, xn: X.reshape(-1), yn: Y.reshape(-1)}, region,
+                         fixed)
+
+
+def _evaluate_map(evaluator, names, xs, ys, params, region, fixed) -> StabilityMap:
+    """One batched evaluation of the (len(xs) * len(ys)) sets ``params`` (x-major)."""
+    started = time.perf_counter()
+    lam = evaluator.eigenvalues(params, region)
     seconds = time.perf_counter() - started
     from .evaluator import max_real_of
 
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
     records = []
     for i, values in enumerate(lam):
         hot = values[np.isfinite(values) & (values.real > 0)]
         hot = hot[hot.imag >= 0]
         records += [(X.flat[i], Y.flat[i], v.real, abs(v.imag) / (2 * np.pi)) for v in hot]
-    return StabilityMap((xn, yn), xs, ys, max_real_of(lam).reshape(X.shape), np.array(records).reshape(-1, 4),
+    return StabilityMap(tuple(names), np.asarray(xs, dtype=float), np.asarray(ys, dtype=float),
+                        max_real_of(lam).reshape(X.shape), np.array(records).reshape(-1, 4),
                         tuple(region) if region is not None else (), seconds, fixed)
+
+
+def coefficient_map(evaluator, P: np.ndarray, ranges: dict, points: int, region=None) -> StabilityMap | None:
+    """Max Re over the first ranged parameter (``ranges``: name -> (lo, hi), ``points``
+    values; without a range a single column at the sets' value) × the operating friction
+    coefficient over the range the study's sets ``P`` (n_params, N) span.
+
+    When the law's coefficient is one of its parameters (Coulomb), the coefficient axis is
+    ``points`` values of that parameter; otherwise (a coefficient moved by states or
+    inputs) it is up to ``points`` of the study's own sets, ordered by their operating
+    coefficient at their own operating parameters (axis "sets by operating mu"; at another
+    x the law may settle at another coefficient), each evaluated as it is. Other
+    parameters: those of the study set with the median operating coefficient. None when no
+    set is valid.
+    """
+    system = evaluator.system
+    names = list(evaluator.parameter_names)
+    op = system.operating_point(P)
+    valid = np.flatnonzero(op.valid)
+    if not valid.size or points < 1:
+        return None
+    order = valid[np.argsort(op.mu[valid], kind="stable")]
+    base = P[:, order[order.size // 2]]
+    law = system.spec.law
+    coefficient = system.spec.mechanics.coefficient
+    direct = law.coefficient[0] == "name" and law.coefficient[1] in law.parameters
+    if direct:
+        name = law.coefficient[1]
+        ys = np.linspace(op.mu[order[0]], op.mu[order[-1]], points if op.mu[order[-1]] > op.mu[order[0]] else 1)
+        rows = np.repeat(base[:, None], ys.size, axis=1)
+        rows[names.index(name)] = ys
+    else:
+        picks = order[np.unique(np.round(np.linspace(0, order.size - 1, points)).astype(int))]
+        keep = np.concatenate([[True], np.diff(op.mu[picks]) > 1e-12 * np.abs(op.mu[picks[1:]])])
+        rows, ys = P[:, picks[keep]], op.mu[picks[keep]]
+    if ranges:
+        xn = sorted(ranges)[0]
+        lo, hi = ranges[xn]
+        xs = np.linspace(lo, hi, points)
+    else:
+        xn, xs = "", np.array([0.0])
+    grid = np.tile(rows, (1, xs.size))
+    if xn:
+        grid[names.index(xn)] = np.repeat(xs, ys.size)
+    label = coefficient if direct else f"sets by operating {coefficient}"
+    fixed = {n: float(base[names.index(n)]) for n in names if n != xn and (not direct or n != law.coefficient[1])}
+    return _evaluate_map(evaluator, (xn, label), xs, ys, dict(zip(names, grid)), region, fixed)
 
 
 def map_figure(smap: StabilityMap, title: str = "") -> bytes:
@@ -85,58 +140,34 @@ def map_figure(smap: StabilityMap, title: str = "") -> bytes:
     ax, bx = fig.subplots(1, 2)
     values = np.where(np.isneginf(smap.max_real), np.nan, smap.max_real)
     finite = values[np.isfinite(values)]
-    if finite.size:
-        lo, hi = min(finite.min(), -1e-12), max(finite.max(), 1e-12)
-        mesh = ax.pcolormesh(smap.x, smap.y, values.T, shading="nearest", cmap="RdBu_r",
-                             norm=TwoSlopeNorm(0.0, lo, hi))
-        fig.colorbar(mesh, ax=ax, label="max Re λ (1/s)")
-        if lo < 0 < hi and min(values.shape) > 1:
-            ax.contour(smap.x, smap.y, values.T, levels=[0.0], colors="k", linewidths=1.2)
-    ax.set_xlabel(smap.names[0])
-    ax.set_ylabel(smap.names[1])
-    ax.set_title(title or f"max Re λ; stable at {100 * smap.stable_fraction:.0f} % of the grid")
+    fraction = f"stable at {100 * smap.stable_fraction:.0f} % of the grid"
+    if smap.x.size == 1:  # one operating point: max Re along the coefficient axis
+        ax.plot(smap.y, values[0], color="#1f3b73", lw=1.8, marker="o", ms=3)
+        ax.axhline(0.0, color="k", lw=0.8, ls="--")
+        ax.set_xlabel(smap.names[1])
+        ax.set_ylabel("max Re λ (1/s)")
+        ax.set_title(title or f"max Re λ; {fraction}")
+    else:
+        if finite.size:
+            lo, hi = min(finite.min(), -1e-12), max(finite.max(), 1e-12)
+            mesh = ax.pcolormesh(smap.x, smap.y, values.T, shading="nearest", cmap="RdBu_r",
+                                 norm=TwoSlopeNorm(0.0, lo, hi))
+            fig.colorbar(mesh, ax=ax, label="max Re λ (1/s)")
+            if lo < 0 < hi and min(values.shape) > 1:
+                ax.contour(smap.x, smap.y, values.T, levels=[0.0], colors="k", linewidths=1.2)
+        ax.set_xlabel(smap.names[0])
+        ax.set_ylabel(smap.names[1])
+        ax.set_title(title or f"max Re λ; {fraction}")
+    along = 1 if smap.x.size == 1 else 0
     if smap.unstable.size:
-        points = bx.scatter(smap.unstable[:, 0], smap.unstable[:, 3] / 1e3, c=smap.unstable[:, 1], s=10,
+        points = bx.scatter(smap.unstable[:, along], smap.unstable[:, 3] / 1e3, c=smap.unstable[:, 2], s=10,
                             cmap="viridis")
-        fig.colorbar(points, ax=bx, label=smap.names[1])
+        fig.colorbar(points, ax=bx, label="growth rate Re λ (1/s)")
     else:
         bx.text(0.5, 0.5, "no unstable mode on the grid", ha="center", va="center", transform=bx.transAxes)
-    bx.set_xlabel(smap.names[0])
+    bx.set_xlabel(smap.names[along])
     bx.set_ylabel("frequency of unstable modes (kHz)")
     bx.set_title("unstable modes (Re λ > 0)")
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", metadata={"Software": None})
     return buffer.getvalue()
-
-
-def study_max_real(evaluator, mu, band=None, *, coefficient: str = "mu", points: int = 5, params=None,
-                   region=None) -> dict:
-    """Max Re for per-application coefficients: the study's step for a matrix model.
-
-    ``mu`` (N,): nominal coefficient per application; ``band``: None or ``(lo, hi)``,
-    each (N,) (the epistemic band of each application); the band is sampled at ``points``
-    evenly spaced values including both ends. ``coefficient``: the parameter that carries
-    the friction coefficient (the Coulomb law's ``mu``); ``params``: further parameters
-    (scalars or (N,) arrays, e.g. disc speed per application). Returns ``{"nominal",
-    "min", "max"}``, each (N,): max Re at the nominal value and the smallest and largest
-    over the band (nominal included). One batched evaluator call.
-    """
-    mu = np.atleast_1d(np.asarray(mu, dtype=float))
-    if mu.ndim != 1:
-        raise UserError("mu must be a 1-D array of coefficients", source="study_max_real")
-    n = mu.size
-    fixed = {name: np.broadcast_to(np.asarray(value, dtype=float), (n,)) for name, value in (params or {}).items()}
-    if band is None:
-        samples = mu[None, :]
-    else:
-        lo, hi = (np.broadcast_to(np.asarray(b, dtype=float), (n,)) for b in band)
-        if np.any(lo > hi):
-            raise UserError("band: lo > hi for some application", source="study_max_real")
-        weights = np.linspace(0.0, 1.0, max(int(points), 2))[:, None]
-        samples = np.vstack([mu[None, :], lo + weights * (hi - lo)])
-    k = samples.shape[0]
-    values = {name: np.tile(v, k) for name, v in fixed.items()}
-    values[coefficient] = samples.reshape(-1)
-    result = evaluator.max_real(values, region).reshape(k, n)
-    return {"nominal": result[0], "min": np.nanmin(result, axis=0) if k > 1 else result[0],
-            "max": np.nanmax(result, axis=0) if k > 1 else result[0]}

@@ -27,20 +27,58 @@ def _short(expr) -> str:
     return text if len(text) <= MAX_WIDTH else "(expression of the parameters, see the model's docs page)"
 
 
+def _law_item(law) -> tuple[str, str]:
+    if law.states:
+        rates = [f"d{s}/dt =\n{_pretty(r)}" for s, r in zip(law.states, list(law.rates))]
+        return f"Friction law ({law.name}): rates of the friction states", "\n\n".join(rates)
+    if not law.inputs:
+        return f"Friction law ({law.name})", f"COF = {_pretty(law.coefficient)} (a constant parameter)"
+    return f"Friction law ({law.name})", f"COF = {_pretty(law.coefficient)}"
+
+
+def matrix_model_equations(model) -> list[tuple[str, str]]:
+    """[(title, text)] for a matrix (FE) model: the friction law, the parametric QEP as the
+    mechanics file assembles it, the matrices read, how the law couples (MAD augmentation),
+    the validity conditions and the stability criterion in the analysed region."""
+    mech, system = model.spec.mechanics, model.system
+    items = [_law_item(model.law)]
+    assembly = "\n".join(f"{key} = {mech.assembly[key].text}" for key in ("M", "D", "K"))
+    definitions = "\n".join(f"{name} = {q.text}" for name, q in mech.definitions.items())
+    items.append((f"Matrix mechanics ({mech.name}): (λ² M + λ D + K) x = 0, n = {system.n} degrees of freedom",
+                  assembly + (f"\n\nwith {definitions}" if definitions else "")))
+    rows = []
+    for name, reference in mech.matrices.items():
+        A = system.matrices[name]
+        rows.append(f"{name:<8} {A.shape[0]} x {A.shape[1]}, {A.nnz} non-zeros   ({reference})")
+    items.append(("Matrices read", "\n".join(rows)))
+    if system.coupled:
+        contact = "\n".join(
+            f"{q.name} = {q.value_text}" + (f",  δ{q.name} = ({q.displacement.text})·x" if q.displacement else "")
+            + (f" + ({q.velocity.text})·ẋ" if q.velocity else "") for q in mech.contact.values())
+        items.append(("Coupling of the friction law (MAD augmentation, X = (x, law states, δμ))",
+                      f"{contact}\nfriction force per unit coefficient g = {mech.force.text}\n"
+                      "M ẍ + D ẋ + K x = g δμ;  δs' = A δs + B δu;  δμ = c_s·δs + c_u·δu  (law linearised at its "
+                      "steady state)"))
+    if mech.validity:
+        items.append(("Validity conditions", "\n".join(f"{c.reason}:  {c.text}" for c in mech.validity)))
+    region = model.region
+    where = (f"{region[0]:g} < Re λ < {region[1]:g} 1/s, {region[2]:g} < Im λ < {region[3]:g} rad/s"
+             if region else "the analysed region")
+    items.append(("Stability criterion", f"every eigenvalue in {where} (sparse shift-invert CEA or the reduced "
+                                         "model); stable ⇔ max Re(λ) < 0 there"))
+    return items
+
+
 def model_equations(model) -> list[tuple[str, str]]:
     """[(title, text)] for one model: friction law, first-order system, MAD matrices
     M, D, K of eq. (1), equilibrium and validity conditions. Items the symbolic model does
     not provide are left out."""
     import sympy
 
+    if getattr(model, "kind", "") == "matrices":
+        return matrix_model_equations(model)
     sm = model.symbolic
-    law = sm.friction_law
-    items: list[tuple[str, str]] = []
-    if law.states:
-        rates = [f"d{s}/dt =\n{_pretty(r)}" for s, r in zip(law.states, list(law.rates))]
-        items.append((f"Friction law ({law.name}): rates of the friction states", "\n\n".join(rates)))
-    else:
-        items.append((f"Friction law ({law.name})", f"COF = {_pretty(law.coefficient)} (a constant parameter)"))
+    items = [_law_item(sm.friction_law)]
     lhs = sympy.Matrix([sympy.Symbol(f"d{s}/dt") for s in sm.states])
     items.append(("First-order system y' = f(y, p) (algebraic friction force eliminated)",
                   _pretty(sympy.Eq(lhs, sm.rhs, evaluate=False))))

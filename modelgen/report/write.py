@@ -24,7 +24,8 @@ _BASE_COLUMNS = ["model", "application", "status", "strategy", "reason", "mu_mea
 _TAIL_COLUMNS = ["max_re_nominal", "max_re_min", "max_re_max", "stable_nominal"]
 #: names of the files a study writes (figures per model carry the model name)
 OUTPUT_PATTERNS = ("summary.json", "applications.csv", "report.html", "mean_cof_histogram.png", "cdf_*.png",
-                   "parameters_*.png", "bias_*.png", "comparison_*.png", "fuzzy_p_stable.png", ".*.tmp")
+                   "parameters_*.png", "bias_*.png", "comparison_*.png", "fuzzy_p_stable.png", "stability_map_*.png",
+                   ".*.tmp")
 
 
 def is_output_file(path: Path) -> bool:
@@ -80,6 +81,8 @@ def _columns(result) -> tuple[list[str], list[str]]:
             band_cols += [c for c in (f"band_{output}_lo", f"band_{output}_hi") if c not in band_cols]
         for k in ms.parameter_names:
             param_cols += [c for c in (k, f"{k}_model" if rescaled else None) if c and c not in param_cols]
+        if ms.fe is not None:
+            param_cols += [c for c in ms.fe.columns() if c not in param_cols]
     return band_cols, param_cols
 
 
@@ -94,6 +97,8 @@ def _row(ms, i: int, rec) -> dict:
         row[k] = rec.params.get(k)
         if rescaled:
             row[f"{k}_model"] = ms.params_model[k][i]
+    if ms.fe is not None:
+        row.update(ms.fe.row(rec.application))
     nominal = ms.nominal[i]
     row["max_re_nominal"], row["max_re_min"], row["max_re_max"] = nominal, ms.lower[i], ms.upper[i]
     row["stable_nominal"] = bool(nominal < 0) if np.isfinite(nominal) else None
@@ -107,7 +112,8 @@ def application_rows(result) -> tuple[list[str], list[dict]]:
     ``<name>_model`` for laws that are rescaled (their ``[similarity]``); bands per band
     output ``band_<output>_lo/hi``; max Re in 1/s; then the reader's decisions about the
     application (:data:`~modelgen.data.validate.READER_COLUMNS`: rows trimmed outside the
-    loaded phase, samples bridged, force offset estimated and subtracted, N).
+    loaded phase, samples bridged, force offset estimated and subtracted, N). Matrix models
+    with an aleatory operating range add its value per application (e.g. ``Omega``).
     """
     band_cols, param_cols = _columns(result)
     reader = getattr(result, "reader", {})
@@ -150,6 +156,9 @@ def build_figures(result) -> list[FigureItem]:
                 "Histograms of the friction-law parameters identified per application, in model units "
                 "(the aleatory input of the study).",
                 F.parameter_histograms(f"{ms.label} law parameters", ms.params_model, ms.units)))
+    for name, ms in models.items():
+        if ms.fe is not None and ms.fe.map is not None:
+            items.append(_map_item(name, ms))
     ex = result.example
     for name, ms in models.items():
         b = ex.get("biases", {}).get(name)
@@ -190,6 +199,27 @@ def build_figures(result) -> list[FigureItem]:
         "grid over each band); bars: bootstrap confidence interval of the nominal value from the finite "
         "number of applications.", F.fuzzy_membership(fz)))
     return items
+
+
+def _map_item(name: str, ms) -> FigureItem:
+    """The stability map of a matrix model (max Re over the operating range × the coefficient)."""
+    from ..fe.stability import map_figure
+
+    smap, fe = ms.fe.map, ms.summary.get("fe", {})
+    reduced = fe.get("reduced", {})
+    check = reduced.get("check", {})
+    x, y = smap.names
+    span = (f"{x} over {smap.x.min():.4g} … {smap.x.max():.4g}" if x else "the one operating point") + \
+        f" and {y} over {smap.y.min():.4g} … {smap.y.max():.4g} (the range the applications span)"
+    error = (f" Its relative eigenvalue error at {len(check.get('points', []))} held-back study sets was at most "
+             f"{check['error_max']:.1e} (max Re within {check['max_real_error_max']:.2g} 1/s)."
+             if check.get("points") else " Its error is not measured (no held-back full solves).")
+    caption = (f"max Re λ of the region eigenvalues over {span}; other parameters at the study set of median "
+               f"coefficient. Black line: the stability boundary Re = 0. Right: frequency (kHz) of every unstable "
+               f"eigenvalue on the grid, coloured by its growth rate. Evaluated with the reduced model "
+               f"(d = {reduced.get('dimension')}).{error}")
+    title = f"{ms.label}: stability map of the FE brake"
+    return FigureItem(f"stability_map_{name}.png", title, caption, map_figure(smap, title))
 
 
 def _units(ms) -> dict:

@@ -60,6 +60,7 @@ class StudyOptions:
     example_application: int | None = None
     fit_options: dict | None = None
     read_options: object = None
+    fe: object = None   # how matrix (FE) models are evaluated: a modelgen.fe.study.FEStudyOptions or None
 
 
 @dataclass
@@ -88,6 +89,7 @@ class ModelStudy:
     bands: tuple = ()                 # the law's band outputs, in order
     law_states: int | None = None     # number of friction-law states
     output_units: dict = field(default_factory=dict)  # band output -> unit
+    fe: object = None                 # matrix models: the FE stability step (map, modes, reduced model)
 
     def band_names(self) -> tuple:
         if self.bands:
@@ -140,10 +142,38 @@ def _validity_reasons(model_name: str, backend: str, params: dict) -> np.ndarray
     return np.asarray(reason, dtype=object)
 
 
-def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s: float | None) -> ModelStudy:
-    """Max Re on every band grid point of every usable application (one batched evaluator
-    call), the nominal and bounding curves; an application whose fitted law has no valid
-    equilibrium is marked failed with the evaluator's reason."""
+class _EvaluatorStep:
+    """The stability step of a symbolic model: max Re from its generated evaluator."""
+
+    def __init__(self, name: str, backend: str):
+        self.name, self.backend = name, backend
+
+    def max_real(self, params: dict, applications=None, nominal=None) -> np.ndarray:
+        return _max_real(self.name, self.backend, params)
+
+    def reasons(self, params: dict, applications=None) -> np.ndarray:
+        return _validity_reasons(self.name, self.backend, params)
+
+    def describe(self) -> str:
+        return str(getattr(registry.evaluator(self.name, self.backend), "backend", self.backend))
+
+
+def _stability_step(name: str, opts: StudyOptions, executor: Executor, stages: Stages):
+    """How the analysis evaluates max Re for a model: its evaluator, or for a matrix (FE)
+    model the FE step (:mod:`modelgen.fe.study`: operating ranges, reduced model and its
+    measured error, stability map)."""
+    model = registry.model(name)
+    if getattr(model, "kind", "") == "matrices":
+        from ..fe.study import FEStability
+
+        return FEStability(model, opts.fe, seed=opts.seed, executor=executor, log=stages.log)
+    return _EvaluatorStep(name, opts.backend)
+
+
+def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s: float | None, step) -> ModelStudy:
+    """Max Re on every band grid point of every usable application (one batched call of the
+    model's stability ``step``), the nominal and bounding curves; an application whose fitted
+    law has no valid equilibrium is marked failed with the step's reason."""
     model = registry.model(name)
     law = law_of(model)
     names = tuple(str(p) for p in law.params)
@@ -157,14 +187,16 @@ def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s: float |
     flat = {k: raw[idx].reshape(-1, len(names))[:, j] for j, k in enumerate(names)}
     model_flat = _model_units(name, flat, s)
     values = np.full((n, P), np.nan)
+    ids = np.array([r.application for r in records], dtype=np.int64)
     if idx.size:
-        values[idx] = _max_real(name, opts.backend, model_flat).reshape(idx.size, P)
+        peak = np.tile(np.arange(P) == grid.peak, idx.size)
+        values[idx] = step.max_real(model_flat, np.repeat(ids[idx], P), peak).reshape(idx.size, P)
     nominal = values[:, grid.peak].copy()
     invalid = ok & ~np.isfinite(nominal)
     if invalid.any():
         peak_params = {k: raw[invalid][:, grid.peak, j] for j, k in enumerate(names)}
         peak_model = _model_units(name, peak_params, s)
-        reasons = _validity_reasons(name, opts.backend, peak_model)
+        reasons = step.reasons(peak_model, ids[invalid])
         for i, why in zip(np.flatnonzero(invalid), reasons):
             records[i].status = "failed"
             records[i].reason = f"equilibrium invalid: {why or 'max Re not finite'}"
@@ -184,7 +216,8 @@ def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s: float |
     units = {k: model.parameter_info[k].unit for k in names if k in model.parameter_info}
     return ModelStudy(name, label_of(model), law.name, names, units, records, grid, values,
                       nominal, lower, upper, params_model, bands=tuple(law.bands), law_states=len(law.states),
-                      output_units={k: law.units.get(k, "") for k in law.bands})
+                      output_units={k: law.units.get(k, "") for k in law.bands},
+                      fe=step if hasattr(step, "summary") else None)
 
 
 def _summarise(ms: ModelStudy, opts: StudyOptions) -> dict:
@@ -335,8 +368,10 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
     options, models, sources = _load_models(options, stages)
     path, procedure, apps, scales = _load_data(data, columns, options, models, stages)
     by_model = _identify(apps, options, executor, stages)
+    steps = {n: _stability_step(n, options, executor, stages) for n in options.models}
     with stages.stage("stability"):
-        studies = {n: _analyse(n, by_model[n], options, scales.get(n, {}).get("s")) for n in options.models}
+        studies = {n: _analyse(n, by_model[n], options, scales.get(n, {}).get("s"), steps[n])
+                   for n in options.models}
         for n, ms in studies.items():
             ms.source = sources[n]
     _require_usable(studies, path)
@@ -346,12 +381,15 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
             ms.summary = summaries[n]
             if n in scales:
                 ms.summary["similarity"] = scales[n]
+            if ms.fe is not None:
+                ms.summary["fe"] = ms.fe.summary()
     if options.mc > 0:
         for k, ms in enumerate(studies.values()):
             ms.summary["monte_carlo"] = _monte_carlo(ms, options, executor, k, stages)
     with stages.stage("bias example"):
         example = _example(apps, studies, options)
-    summary = _summary(summaries, path, data is None, procedure, apps, scales, models, options, executor, stages)
+    summary = _summary(summaries, path, data is None, procedure, apps, scales, models, options, executor, stages,
+                       steps)
     reader = {a.id: a.decisions() for a in procedure.index}
     return StudyResult(summary, studies, _mean_cof(apps, by_model), example,
                        np.array([int(a.id) for a in apps], dtype=np.int64), reader)
@@ -367,9 +405,32 @@ def _load_models(options: StudyOptions, stages: Stages):
             raise UserError("--models names the same model twice")
         options = replace(options, models=tuple(sources))
         models = {n: registry.model(n) for n in options.models}
-        for n in options.models:
-            registry.evaluator(n, options.backend)
+        options = check_matrix_options(models, options)
+        for n, m in models.items():
+            if getattr(m, "kind", "") != "matrices":
+                registry.evaluator(n, options.backend)
     return options, models, sources
+
+
+def check_matrix_options(models: dict, options: StudyOptions) -> StudyOptions:
+    """The options of matrix (FE) models checked against the loaded ``models`` (name ->
+    model): the fixed and ranged names exist, Monte Carlo is off; returns the options with
+    the FE defaults filled in when a matrix model is studied."""
+    from ..errors import UserError
+
+    matrix = [n for n, m in models.items() if getattr(m, "kind", "") == "matrices"]
+    if matrix:
+        from ..fe.study import FEStudyOptions
+
+        options = replace(options, fe=options.fe or FEStudyOptions())
+        if options.mc:
+            raise UserError(f"--mc: Monte Carlo is not available for matrix model {matrix[0]!r} (its reduced model "
+                            "is built and checked over the applications' own parameter sets)")
+    if options.fe is not None:
+        from ..fe.study import check_options
+
+        check_options(models, options.fe)
+    return options
 
 
 def _load_data(data, columns, options: StudyOptions, models: dict, stages: Stages):
@@ -447,7 +508,7 @@ def _mean_cof(apps, by_model: dict) -> np.ndarray:
     return mean_cof
 
 
-def _summary(summaries, path, synthetic, procedure, apps, scales, models, options, executor, stages) -> dict:
+def _summary(summaries, path, synthetic, procedure, apps, scales, models, options, executor, stages, steps) -> dict:
     """The summary.json dict."""
     first = next(iter(scales.values()), None)
     return {
@@ -470,8 +531,7 @@ def _summary(summaries, path, synthetic, procedure, apps, scales, models, option
                         "bootstrap_method": options.bootstrap_method, "mc": options.mc,
                         "chunk_size": options.chunk_size, "backend": options.backend,
                         "fit": dict(options.fit_options or {})},
-            "evaluators": {n: str(getattr(registry.evaluator(n, options.backend), "backend", options.backend))
-                           for n in options.models},
+            "evaluators": {n: steps[n].describe() for n in options.models},
             "executor": executor.describe(),
             "timings": stages.timings,
         },

@@ -45,8 +45,9 @@ class AppRecord:
 
 
 def law_of(model):
-    """The model's friction law (symbolic)."""
-    return model.symbolic.friction_law
+    """The model's friction law (:class:`~modelgen.symbolic.derive.FrictionLaw`, with its
+    facts), for symbolic and matrix models alike."""
+    return model.law
 
 
 _PREPARED: dict = {}

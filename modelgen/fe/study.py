@@ -1,0 +1,500 @@
+"""The stability step of the uncertainty study for a matrix (FE) model.
+
+The study (:mod:`modelgen.uq.study`) hands this step the friction-law parameters of every
+usable application and band grid point, in model units; the step returns max Re λ per
+set and keeps what the report needs. What enters a set:
+
+* the **friction law** at that application and grid point: its parameters (aleatory from
+  application to application, epistemic along the band); the law's coefficient enters the
+  structure where the mechanics file's assembly uses it (for M0: ``mu/mu_ref`` scales the
+  friction matrices KR and DR; the file's ``[analysis] assumptions`` say what that
+  assumes, and the report shows them beside the numbers);
+* the **operating parameters** of the mechanics: each one either fixed (its default, the
+  composed file's ``[defaults]``, or ``modelgen run --set NAME=VALUE``) or an **aleatory
+  range** (``[analysis] ranges`` in the mechanics file, or ``--range NAME=LO:HI``): every
+  application is evaluated at its own value, drawn uniformly from the range (stratified:
+  the applications take one value from each of n equal slices, in a seeded random
+  order), shared by its whole band grid. P(stable) is then the probability that an
+  application of the procedure at a speed from the range leaves the brake stable, and
+  the bootstrap over applications covers the speed draws as well.
+
+Evaluation (:class:`FEStudyOptions` ``solver``):
+
+* ``"reduced"`` (default): one POD-reduced evaluator (:mod:`modelgen.fe.reduce`) built over
+  the box the study needs: snapshots at the low end, the middle and the high end of every
+  ranged parameter, crossed with the study's sets of smallest, middle and largest
+  operating coefficient (evenly spaced in its value), then compressed
+  (:meth:`~modelgen.fe.reduce.ReducedEvaluator.compressed`) over a finer such grid of
+  sets. Its error is measured against full solves at held-back study sets (those nearest
+  the stability boundary, and the one farthest from every snapshot):
+  the relative eigenvalue error, both verdicts and the max-Re difference, and the number
+  of sets whose reduced max Re lies closer to 0 than that difference (their verdict is
+  not certain). All of it goes into ``summary.json`` and the report.
+* ``"full"``: the full CEA per set, spread over the study's executor (processes or Dask).
+  A set whose region cover stays incomplete fails its application, with the reason.
+
+The report also gets a stability map (max Re over the first ranged parameter × the
+operating coefficient, over the range the data span) and the unstable modes of the
+nominal sets, grouped by frequency, with their growth rates.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import UserError
+from .cea import CEAOptions
+from .evaluator import SparseEvaluator, max_real_of, resolve_region
+
+SOLVERS = ("reduced", "full")
+#: relative frequency gap that separates two unstable modes in the report's table
+MODE_GAP = 0.02
+
+
+@dataclass(frozen=True)
+class FEStudyOptions:
+    """How the study evaluates matrix models.
+
+    ``values``: fixed parameter values (name -> float); ``ranges``: aleatory operating
+    ranges (name -> (lo, hi)), added to the mechanics file's ``[analysis] ranges`` (and
+    replacing them name by name); ``solver``: ``"reduced"`` or ``"full"``; ``tol`` /
+    ``dimension``: the POD truncation (:func:`modelgen.fe.reduce.reduce`); ``checks``:
+    held-back full solves that measure the reduced model's error; ``map_points``: points
+    per axis of the stability map (0: no map); ``levels``: snapshot levels per axis
+    (ranged parameters and the coefficient); ``compress``: points per axis of the
+    second-level reduction (:meth:`~modelgen.fe.reduce.ReducedEvaluator.compressed`; None:
+    17 for one axis (the coefficient), 5 for two, 3 for more, used when the study has at
+    least 4 sets per compression set; 0: off); ``region``: None for the model file's;
+    ``cea``: :class:`~modelgen.fe.cea.CEAOptions` of the full solves.
+    """
+
+    values: dict = field(default_factory=dict)
+    ranges: dict = field(default_factory=dict)
+    solver: str = "reduced"
+    tol: float = 1e-5
+    dimension: int | None = None
+    checks: int = 3
+    map_points: int = 25
+    levels: int = 3
+    compress: int | None = None
+    region: tuple | None = None
+    cea: CEAOptions | None = None
+
+    def __post_init__(self):
+        if self.solver not in SOLVERS:
+            raise UserError(f"FE solver {self.solver!r}: choose from {', '.join(SOLVERS)}")
+        for name, ok in (("checks", 0 <= self.checks <= 1000), ("map_points", 0 <= self.map_points <= 1000),
+                         ("levels", 1 <= self.levels <= 9), ("tol", 0 < self.tol < 1),
+                         ("compress", self.compress is None or 0 <= self.compress <= 100)):
+            if not ok:
+                raise UserError(f"FE study option {name}={getattr(self, name)!r} is out of range")
+
+
+def operating_names(model) -> tuple[str, ...]:
+    """Parameters the study may fix or range for ``model``: the mechanics' parameters."""
+    return tuple(model.spec.mechanics.parameters)
+
+
+def check_options(models: dict, options: FEStudyOptions) -> None:
+    """Every fixed or ranged name is a mechanics parameter of a matrix model of the study
+    (one line naming it otherwise), before any work."""
+    matrix = {name: m for name, m in models.items() if getattr(m, "kind", "") == "matrices"}
+    if not matrix and options != FEStudyOptions(values=options.values, ranges=options.ranges):
+        raise UserError("--fe-solver, --fe-checks and --fe-map apply to matrix (FE) models; --models names none")
+    for option, names in (("--set", options.values), ("--range", options.ranges)):
+        for pname in names:
+            if not matrix:
+                raise UserError(f"{option} {pname}: applies to matrix (FE) models; --models names none")
+            if not any(pname in operating_names(m) for m in matrix.values()):
+                known = sorted({p for m in matrix.values() for p in operating_names(m)})
+                raise UserError(f"{option} {pname}: not a mechanics parameter of any matrix model of the study "
+                                f"(they have: {', '.join(known)})")
+    both = sorted(set(options.values) & set(options.ranges))
+    if both:
+        raise UserError(f"--set and --range both give {both[0]!r}: fix it or range it")
+
+
+def stratified(n: int, lo: float, hi: float, rng: np.random.Generator) -> np.ndarray:
+    """``n`` values uniform on ``[lo, hi]``, one in each of n equal slices, in random order."""
+    return lo + (hi - lo) * (rng.permutation(n) + rng.random(n)) / max(n, 1)
+
+
+class FEStability:
+    """The study's stability step for one matrix model (see module doc)."""
+
+    def __init__(self, model, options: FEStudyOptions | None = None, seed: int = 0, executor=None, log=None):
+        self.model = model
+        self.options = options or FEStudyOptions()
+        self.seed = int(seed)
+        self.executor = executor
+        self.log = log or (lambda message: None)
+        names = operating_names(model)
+        self.fixed = {k: float(v) for k, v in self.options.values.items() if k in names}
+        ranges = {k: v for k, v in model.spec.mechanics.ranges.items() if k not in self.fixed}
+        ranges.update({k: v for k, v in self.options.ranges.items() if k in names})
+        self.ranges = {k: (float(lo), float(hi)) for k, (lo, hi) in ranges.items()}
+        self.region = resolve_region(self.options.region, model.region)
+        self.full = SparseEvaluator(model, self.options.cea)
+        self.coefficient = model.spec.mechanics.coefficient
+        self.assigned: dict[str, dict[int, float]] = {}
+        self.failed: dict[int, str] = {}
+        self.reduced = None
+        self.report: dict = {}
+        self.map = None
+
+    def describe(self) -> str:
+        return "reduced" if self.options.solver == "reduced" else "sparse"
+
+    # ------------------------------------------------------------------ operating values
+
+    def _assign(self, applications: np.ndarray) -> dict[str, np.ndarray]:
+        """Ranged values per set: each application its stratified draw (module doc)."""
+        ids = list(dict.fromkeys(int(a) for a in applications))
+        out = {}
+        for k, (name, (lo, hi)) in enumerate(sorted(self.ranges.items())):
+            if name not in self.assigned:
+                rng = np.random.default_rng(np.random.SeedSequence([self.seed, 0xFE57, k]))
+                self.assigned[name] = dict(zip(ids, stratified(len(ids), lo, hi, rng)))
+            values = self.assigned[name]
+            missing = [i for i in ids if i not in values]
+            if missing:  # applications met for the first time later: draws of their own
+                rng = np.random.default_rng(np.random.SeedSequence([self.seed, 0xFE57, k, len(values)]))
+                values.update(zip(missing, rng.uniform(lo, hi, len(missing))))
+            out[name] = np.array([values[int(a)] for a in applications])
+        return out
+
+    def _params(self, params: dict, applications: np.ndarray) -> dict:
+        n = len(applications)
+        out = {k: np.asarray(v, dtype=np.float64) for k, v in params.items()}
+        out.update({k: np.full(n, v) for k, v in self.fixed.items()})
+        out.update(self._assign(applications))
+        return out
+
+    def columns(self) -> list[str]:
+        """Extra applications.csv columns: the ranged parameters' values per application."""
+        return sorted(self.assigned)
+
+    def row(self, application: int) -> dict:
+        return {name: values.get(int(application)) for name, values in self.assigned.items()}
+
+    # ------------------------------------------------------------------ the step
+
+    def reasons(self, params: dict, applications: np.ndarray) -> np.ndarray:
+        """Why each set is not usable (str (N,), "" where it is)."""
+        full = self._params(params, applications)
+        _, reason = self.full.validity(full)
+        reason = np.asarray(reason, dtype=object)
+        for i, app in enumerate(applications):
+            if int(app) in self.failed:
+                reason[i] = self.failed[int(app)]
+        return reason
+
+    def max_real(self, params: dict, applications: np.ndarray, nominal: np.ndarray | None = None) -> np.ndarray:
+        """Max Re (N,) of the sets ``params`` (law parameters in model units, name -> (N,));
+        ``applications`` (N,) the application id of each set; ``nominal`` (N,) bool marks the
+        fitted-law set of each application (its eigenvalues give the unstable modes)."""
+        applications = np.asarray(applications)
+        n = applications.size
+        if n == 0:
+            return np.empty(0)
+        started = time.perf_counter()
+        full = self._params(params, applications)
+        P = self.full.parameter_array(full)
+        op = self.model.system.operating_point(P)
+        self.log(f"{self.model.name}: {n} sets ({self.options.solver} solver)")
+        exact = self._full_solves(P, applications) if self.options.solver == "full" else None
+        if op.valid.any() and (exact is None or self.options.map_points):
+            self._build_reduced(P, op)
+        if exact is not None:
+            lam = exact
+        elif self.reduced is not None:
+            at = time.perf_counter()
+            self.log(f"{self.model.name}: reduced eigenvalues of {n} sets (d = {self.reduced.d})")
+            lam = self.reduced.eigenvalues(full, self.region)
+            self.report["reduced"]["seconds"]["sets"] = time.perf_counter() - at
+            self.report["reduced"]["seconds_per_set"] = (time.perf_counter() - at) / n
+        else:
+            lam = [np.array([np.nan + 1j * np.nan])] * n
+        values = max_real_of(lam)
+        if self.reduced is not None:
+            self.report["reduced"]["check"] = self._check(P, values, op, exact)
+        for i, app in enumerate(applications):
+            if int(app) in self.failed:
+                values[i] = np.nan
+        nominal = np.zeros(n, dtype=bool) if nominal is None else np.asarray(nominal, dtype=bool)
+        self.report["unstable_modes"] = unstable_modes([lam[i] for i in np.flatnonzero(nominal)],
+                                                       applications[nominal])
+        self.report["sets"] = int(n)
+        self.report["seconds"] = {"evaluation": time.perf_counter() - started}
+        if self.options.map_points and self.reduced is not None:
+            self._stability_map(P)
+        return values
+
+    def _full_solves(self, P: np.ndarray, applications: np.ndarray) -> list[np.ndarray]:
+        started = time.perf_counter()
+        self.log(f"{self.model.name}: {P.shape[1]} full solves")
+        results = self.full.solve_sets(P, self.region, executor=self.executor)
+        incomplete = 0
+        for r, app in zip(results, applications):
+            if r.method != "invalid" and not r.complete:
+                incomplete += 1
+                self.failed.setdefault(int(app), f"CEA: {r.reason} (coverage {100 * r.coverage:.1f} %)")
+        self.report["full_solves"] = {"n": len(results), "incomplete": incomplete,
+                                      "seconds": time.perf_counter() - started,
+                                      "factorizations": int(sum(r.factorizations for r in results)),
+                                      "solves": int(sum(r.solves for r in results))}
+        return [r.eigenvalues for r in results]
+
+    # ------------------------------------------------------------------ reduced model
+
+    def _build_reduced(self, P: np.ndarray, op) -> None:
+        """The reduced evaluator over the box the study's sets ``P`` need (module doc)."""
+        valid = np.flatnonzero(op.valid)
+        self._snapshots = self._snapshot_points(P, op.mu, valid)
+        self.log(f"{self.model.name}: reduced model from {len(self._snapshots)} full solves")
+        started = time.perf_counter()
+        self.reduced = self.model.reduced(self._snapshots, self.region, tol=self.options.tol,
+                                          dimension=self.options.dimension, options=self.options.cea,
+                                          executor=self.executor)
+        first = {"dimension": self.reduced.d, "error_estimate": self.reduced.basis.error_estimate,
+                 "snapshot_vectors": self.reduced.basis.vectors}
+        points = self._compression_points(P, op, valid)
+        if points:
+            self.log(f"{self.model.name}: compressing the reduced model (d = {self.reduced.d}) over "
+                     f"{len(points)} sets")
+            self.reduced = self.reduced.compressed(points, self.options.tol)
+        basis = self.reduced.basis
+        shown = set(self.model.law.parameter_names) | set(self.ranges)
+        self.report["reduced"] = {
+            "purpose": "every set of the study" if self.options.solver == "reduced" else "the stability map only",
+            "dimension": self.reduced.d,
+            "snapshots": [_plain({k: v for k, v in p.items() if k in shown}) for p in basis.points],
+            "first_level": first, "compression_points": len(points),
+            "snapshot_vectors": first["snapshot_vectors"], "error_estimate": basis.error_estimate,
+            "energy_error": basis.energy_error, "tol": self.options.tol,
+            "seconds": {"reduction": time.perf_counter() - started, **basis.seconds},
+            "coefficient_range": [float(op.mu[valid].min()), float(op.mu[valid].max())],
+            "ranges": {k: list(v) for k, v in self.ranges.items()},
+        }
+
+    def _compression_points(self, P: np.ndarray, op, valid: np.ndarray) -> list[dict]:
+        """Sets of the second-level reduction (``compress`` per axis), or [] when it is off
+        or would cost more than it saves (fewer than 4 study sets per point)."""
+        per_axis = self.options.compress
+        if per_axis is None:
+            per_axis = {1: 17, 2: 5}.get(1 + len(self.ranges), 3)
+        if per_axis < 2 or self.options.solver != "reduced":
+            return []
+        points = self._snapshot_points(P, op.mu, valid, per_axis)
+        return points if P.shape[1] >= 4 * len(points) else []
+
+    def _snapshot_points(self, P: np.ndarray, mu0: np.ndarray, valid: np.ndarray, levels: int | None = None) -> list:
+        """Snapshot parameter sets: ``levels`` of the study's sets, those whose operating
+        coefficient lies nearest to ``levels`` evenly spaced values from the smallest to the
+        largest (both ends included), each at ``levels`` values of every ranged parameter
+        (its ends and evenly between)."""
+        levels = levels or self.options.levels
+        coefficient = mu0[valid]
+        targets = np.linspace(coefficient.min(), coefficient.max(), levels) if levels > 1 else \
+            np.array([np.median(coefficient)])
+        picks = valid[np.unique(np.abs(coefficient[None, :] - targets[:, None]).argmin(axis=1))]
+        picks = picks[np.argsort(mu0[picks], kind="stable")]
+        distinct = [picks[0]] + [j for a, j in zip(picks, picks[1:]) if abs(mu0[j] - mu0[a]) > 1e-9 * abs(mu0[a])]
+        names = self.full.parameter_names
+        axes = {k: np.linspace(lo, hi, levels) if levels > 1 else np.array([0.5 * (lo + hi)])
+                for k, (lo, hi) in sorted(self.ranges.items())}
+        points = []
+        for j in distinct:
+            base = dict(zip(names, P[:, j]))
+            for combo in _product(axes):
+                points.append({**base, **combo})
+        return points
+
+    def _check(self, P: np.ndarray, values: np.ndarray, op, exact) -> dict:
+        """The reduced model against full solves at held-back study sets (module doc);
+        ``exact``: the study's own full solves when it ran them (no new solves then)."""
+        from .reduce import compare
+
+        k = self.options.checks
+        if not k:
+            return {"points": [], "note": "no held-back full solves (checks = 0): the reduced model's error is "
+                                          "not measured"}
+        mu0 = op.mu
+        valid = np.flatnonzero(op.valid)
+        finite = valid[np.isfinite(values[valid])]
+        names = list(self.full.parameter_names)
+        snapshot_P = self.full.parameter_array({key: [p[key] for p in self._snapshots] for key in self._snapshots[0]})
+        snapshot_mu = self.model.system.operating_point(snapshot_P).mu
+        far = _farthest_from(P, finite, snapshot_P, snapshot_mu, names, self.ranges, mu0)
+        by_boundary = finite[np.argsort(np.abs(values[finite]), kind="stable")]
+        chosen: list[int] = []
+        for j in list(by_boundary[:max(k - 1, 1)]) + ([far] if far is not None else []) + list(by_boundary):
+            if len(chosen) >= k:
+                break
+            if all(not np.allclose(P[:, j], P[:, i]) for i in chosen) and \
+                    not np.any(np.all(np.isclose(snapshot_P, P[:, j:j + 1]), axis=0)):
+                chosen.append(int(j))
+        points = {name: P[row, chosen] for row, name in enumerate(names)}
+        oracle = _Solved(self.full, self.executor) if exact is None else _Known([exact[j] for j in chosen])
+        self.log(f"{self.model.name}: reduced model checked at {len(chosen)} held-back sets")
+        started = time.perf_counter()
+        results = compare(self.reduced, oracle, points, self.region)
+        seconds = time.perf_counter() - started
+        diff = [abs(c["max_real_full"] - c["max_real_reduced"]) for c in results
+                if np.isfinite(c["max_real_full"]) and np.isfinite(c["max_real_reduced"])]
+        worst_re = float(max(diff)) if diff else float("nan")
+        shown = [n for n in names if n == self.coefficient or n in self.ranges]
+        return {
+            "points": [{**_plain({n: P[names.index(n), j] for n in shown}), "operating_coefficient": float(mu0[j]),
+                        **c} for j, c in zip(chosen, results)],
+            "error_max": float(max(c["error"] for c in results)) if results else float("nan"),
+            "max_real_error_max": worst_re,
+            "verdicts_agree": all(c["stable_full"] == c["stable_reduced"] for c in results),
+            "missing": int(sum(c["missing"] for c in results)), "extra": int(sum(c["extra"] for c in results)),
+            "near_boundary": int(np.sum(np.abs(values[finite]) < worst_re)) if diff else 0,
+            "seconds": seconds,
+            "selection": "held-back study sets (no snapshot): those nearest the stability boundary and the one "
+                         "farthest from every snapshot",
+        }
+
+    # ------------------------------------------------------------------ map
+
+    def _stability_map(self, P: np.ndarray) -> None:
+        from .stability import coefficient_map
+
+        started = time.perf_counter()
+        self.log(f"{self.model.name}: stability map, {self.options.map_points} points per axis")
+        self.map = coefficient_map(self.reduced, P, self.ranges, self.options.map_points, self.region)
+        if self.map is not None:
+            self.report["stability_map"] = {
+                "axes": [name for name in self.map.names if name],
+                "points": [k for k, name in zip(self.map.max_real.shape, self.map.names) if name],
+                "x_range": [float(self.map.x.min()), float(self.map.x.max())],
+                "y_range": [float(self.map.y.min()), float(self.map.y.max())],
+                "stable_fraction": self.map.stable_fraction, "evaluator": "reduced",
+                "seconds": time.perf_counter() - started}
+
+    def summary(self) -> dict:
+        """The ``results.MODEL.fe`` entry of summary.json."""
+        mech = self.model.spec.mechanics
+        return {
+            "solver": self.options.solver, "region": list(self.region), "dimension": self.model.system.n,
+            "coefficient": {"name": self.coefficient, "enters": coefficient_terms(mech),
+                            "assumptions": list(mech.assumptions)},
+            "operating": {**{k: {"kind": "fixed", "value": v} for k, v in self.fixed.items()},
+                          **{k: {"kind": "range", "lo": lo, "hi": hi,
+                                 "distribution": "uniform, stratified over the applications (seeded); one value "
+                                                 "per application, shared by its band grid",
+                                 "unit": self.model.parameter_info[k].unit}
+                             for k, (lo, hi) in self.ranges.items()}},
+            "failed_applications": len(self.failed),
+            "similarity": ("a law with inputs is mapped from the tribometer with the scale factor of the model's "
+                           "operating point at its default parameters; each application is then evaluated at its "
+                           "own operating parameters, where the law's inputs (the [contact] values) follow them"
+                           if self.ranges and self.model.law.inputs else None),
+            **self.report,
+        }
+
+
+class _Known:
+    """Eigenvalues already solved, answered as an evaluator would."""
+
+    def __init__(self, eigenvalues):
+        self.known = eigenvalues
+
+    def eigenvalues(self, params, region):
+        return self.known
+
+
+class _Solved:
+    """The full evaluator as :func:`modelgen.fe.reduce.compare` calls it, spread over an executor."""
+
+    def __init__(self, full: SparseEvaluator, executor):
+        self.full, self.executor = full, executor
+
+    def eigenvalues(self, params, region):
+        return self.full.eigenvalues(params, region, executor=self.executor)
+
+
+def _product(axes: dict) -> list[dict]:
+    import itertools
+
+    names = list(axes)
+    return [dict(zip(names, combo)) for combo in itertools.product(*(axes[k] for k in names))] or [{}]
+
+
+def _farthest_from(P, candidates, snapshot_P, snapshot_mu, names, ranges, mu0) -> int | None:
+    """The candidate set farthest from every snapshot, in the ranged parameters (each
+    scaled to its range) and the operating coefficient (scaled to the candidates' spread)."""
+    if not candidates.size:
+        return None
+    rows = [(names.index(k), lo, hi) for k, (lo, hi) in ranges.items()]
+    span = max(float(np.ptp(mu0[candidates])), 1e-300)
+
+    def coordinates(X, mu):
+        return np.column_stack([(X[r] - lo) / (hi - lo) for r, lo, hi in rows] + [mu / span])
+
+    here, there = coordinates(P[:, candidates], mu0[candidates]), coordinates(snapshot_P, snapshot_mu)
+    distance = np.nanmin(np.linalg.norm(here[:, None, :] - there[None, :, :], axis=2), axis=1)
+    return int(candidates[int(np.argmax(distance))])
+
+
+def _plain(point: dict) -> dict:
+    return {str(k): float(v) for k, v in point.items()}
+
+
+def coefficient_terms(mech) -> list[str]:
+    """The assembly terms the friction coefficient enters, as written (``"K: (mu/mu_ref)*KR"``)."""
+    import sympy
+
+    from ..symbolic import expressions
+
+    out = []
+    definitions = {name: expressions.names_in(q.tree) for name, q in mech.definitions.items()}
+
+    def uses(names: set) -> bool:
+        pending, seen = set(names), set()
+        while pending:
+            name = pending.pop()
+            if name == mech.coefficient:
+                return True
+            if name not in seen and name in definitions:
+                pending |= definitions[name]
+            seen.add(name)
+        return False
+
+    for key in ("M", "D", "K"):
+        for matrix, tree in mech.assembly[key].terms.items():
+            names = expressions.names_in(tree)
+            if uses(names):
+                text = sympy.sstr(expressions.to_sympy(tree, {n: sympy.Symbol(n) for n in names}))
+                out.append(f"{key}: ({text})*{matrix}")
+    return out
+
+
+def unstable_modes(eigenvalues: list[np.ndarray], applications) -> list[dict]:
+    """Unstable eigenvalues (Re > 0, Im >= 0) of the given sets grouped into modes by
+    frequency (a gap of more than :data:`MODE_GAP` relative starts a new mode): per mode the
+    number of applications, the frequency (Hz) and the growth rate Re λ (1/s)."""
+    records = []
+    for lam, app in zip(eigenvalues, applications):
+        lam = np.asarray(lam)
+        hot = lam[np.isfinite(lam) & (lam.real > 0) & (lam.imag >= 0)]
+        records += [(abs(v.imag) / (2 * np.pi), v.real, int(app)) for v in hot]
+    if not records:
+        return []
+    records.sort()
+    freq = np.array([r[0] for r in records])
+    cuts = np.flatnonzero(np.diff(freq) > MODE_GAP * np.maximum(freq[1:], 1.0)) + 1
+    out = []
+    for group in np.split(np.arange(len(records)), cuts):
+        f = freq[group]
+        growth = np.array([records[i][1] for i in group])
+        out.append({"frequency_hz": {"min": float(f.min()), "median": float(np.median(f)), "max": float(f.max())},
+                    "growth_rate": {"min": float(growth.min()), "median": float(np.median(growth)),
+                                    "max": float(growth.max())},
+                    "applications": len({records[i][2] for i in group})})
+    return out
