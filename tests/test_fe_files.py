@@ -137,3 +137,24 @@ def test_sparse_npz_and_matrix_market_vectors_read(tmp_path):
     with pytest.raises(ModelFileError, match="Matrix Market file holds one matrix"):
         scipy.io.mmwrite(str(tmp_path / "v.mtx"), np.ones((3, 1)))
         read_matrix("v.mtx:X", tmp_path, source="x.toml", key="matrices.v")
+
+
+@pytest.mark.parametrize("entry, words", [
+    ('ranges = { nope = [1.0, 2.0] }', "analysis.ranges.nope"),
+    ('ranges = { k1 = [2.0, 1.0] }', "is not below the upper bound"),
+    ('ranges = { k1 = 3.0 }', "expected [lo, hi]"),
+    ('assumptions = "one"', "analysis.assumptions"),
+    ('assumptions = [""]', "non-empty strings"),
+])
+def test_analysis_ranges_and_assumptions_are_checked(files, entry, words):
+    message = error_of(files("region = [-1000.0, 1000.0, -1000.0, 1000.0]",
+                             f"region = [-1000.0, 1000.0, -1000.0, 1000.0]\n{entry}"))
+    assert words in message
+
+
+def test_analysis_ranges_and_assumptions_are_read(files):
+    model = modelgen.load_model(files("region = [-1000.0, 1000.0, -1000.0, 1000.0]",
+                                      'region = [-1000.0, 1000.0, -1000.0, 1000.0]\nranges = { k1 = [5.0, 20.0] }\n'
+                                      'assumptions = ["k1 spans the pad supports"]'))
+    assert model.spec.mechanics.ranges == {"k1": (5.0, 20.0)}
+    assert model.spec.mechanics.assumptions == ("k1 spans the pad supports",)
