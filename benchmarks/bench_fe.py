@@ -30,6 +30,7 @@ Published for comparison (Graebner et al., ZAMM 2016, Table 2; MATLAB, 4-core i7
 error <~ 1e-6. Needs the M0 matrices (see modelgen/fe/m0.py). Usage::
 
     python benchmarks/bench_fe.py [--repeat 3] [--map 50] [--map-dimension 100] [--out DIR] [--skip-study]
+                                  [--study-range]
 """
 
 from __future__ import annotations
@@ -142,21 +143,23 @@ def stability_map_of(model, full, reduced, n: int, dimension: int, out: str | No
     return {"build": t_build, "map": t_map, "error": worst}
 
 
-def default_study(path) -> dict:
+def default_study(path, ranges: dict | None = None) -> dict:
     from modelgen.fe.study import FEStudyOptions
     from modelgen.uq.progress import Stages
     from modelgen.uq.study import StudyOptions, run_study
 
     stages = Stages()
-    t, result = timed(lambda: run_study(None, options=StudyOptions(models=(str(path),), fe=FEStudyOptions()),
-                                        stages=stages))
+    fe = FEStudyOptions(ranges=ranges or {})
+    t, result = timed(lambda: run_study(None, options=StudyOptions(models=(str(path),), fe=fe), stages=stages))
     name, = result.models
     r = result.summary["results"][name]
     fe = r["fe"]
     red = fe["reduced"]
     check = red["check"]
     p = r["p_stable"]
-    print(f"\ndefault procedure, Coulomb law, Omega = 4 pi: {r['n_applications']} applications ({r['n_failed']} "
+    where = "Omega = 4 pi" if not ranges else ", ".join(f"{k} in [{lo:.4g}, {hi:.4g}] (aleatory)"
+                                                         for k, (lo, hi) in ranges.items())
+    print(f"\ndefault procedure, Coulomb law, {where}: {r['n_applications']} applications ({r['n_failed']} "
           f"excluded), {fe['sets']} sets in {t:.1f} s; reduced model from {len(red['snapshots'])} full solves "
           f"(d = {red['first_level']['dimension']}), compressed over {red['compression_points']} sets to "
           f"d = {red['dimension']}, {1e3 * red['seconds_per_set']:.1f} ms per set")
@@ -184,6 +187,8 @@ def main():
     ap.add_argument("--map-dimension", type=int, default=100, help="basis dimension of the map's reduced model")
     ap.add_argument("--out", default=None, help="folder for the map figure (PNG)")
     ap.add_argument("--skip-study", action="store_true", help="leave out item 4 (the study, a few minutes)")
+    ap.add_argument("--study-range", action="store_true",
+                    help="also run the study with Omega as an aleatory range [2 pi, 8 pi] (several minutes more)")
     args = ap.parse_args()
     folder = m0.locate()
     if folder is None:
@@ -199,6 +204,7 @@ def main():
     b = speed_reduction(model, a["evaluator"], args.repeat)
     c = stability_map_of(model, a["evaluator"], b["reduced"], args.map, args.map_dimension, args.out)
     d = None if args.skip_study else default_study(path)
+    e = default_study(path, {"Omega": (2 * PI, 8 * PI)}) if args.study_range else None
     end_load = load()
 
     speedup = a["time"] / b["per_point"]
@@ -227,6 +233,11 @@ def main():
                      f"P(stable) of M0, default procedure, Coulomb, mu/mu_ref with mu_ref = 0.4 ASSUMED: "
                      f"{d['p']['nominal']:.4f} [{d['p']['min']:.4f}, {d['p']['max']:.4f}] (alpha = 0); reduced model "
                      f"error at held-back sets {d['check']['error_max']:.1e}, verdicts agree; {d['time']:.0f} s"))
+    if e is not None:
+        rows.append((e["check"]["verdicts_agree"],
+                     f"P(stable) of M0 with Omega an aleatory range [2 pi, 8 pi]: {e['p']['nominal']:.4f} "
+                     f"[{e['p']['min']:.4f}, {e['p']['max']:.4f}]; reduced model error at held-back sets "
+                     f"{e['check']['error_max']:.1e}; {e['time']:.0f} s"))
     print(f"\nACCEPTANCE (load average at start {start_load}, at end {end_load}; 2-core machine shared or not: "
           "read absolute times with the load)")
     for ok, text in rows:

@@ -37,13 +37,9 @@ from ..symbolic.spec import (
     Quantity,
     check_law_inputs,
     check_law_names,
-    check_similarity_complete,
-    composed_parameters,
+    compose,
     declare,
-    read_composed,
-    read_law,
     read_toml,
-    spec_hash,
 )
 from . import affine
 
@@ -260,12 +256,7 @@ def _analysis(file: ModelFile, parameters: dict) -> tuple:
         where = f"analysis.ranges.{pname}"
         if pname not in parameters:
             raise file.fail(where, f"unknown parameter {pname!r} (parameters: {', '.join(parameters)})")
-        if not isinstance(value, list) or len(value) != 2:
-            raise file.fail(where, "expected [lo, hi]")
-        lo, hi = (file.number(item, where) for item in value)
-        if not lo < hi:
-            raise file.fail(where, f"lower bound {lo:g} is not below the upper bound {hi:g}")
-        ranges[pname] = (lo, hi)
+        ranges[pname] = file.interval(value, where)
     assumptions = table.get("assumptions", [])
     if not isinstance(assumptions, list) or not all(isinstance(item, str) and item.strip() for item in assumptions):
         raise file.fail("analysis.assumptions", "expected an array of non-empty strings")
@@ -297,15 +288,7 @@ def check_region(region, *, source: str = "region", key: str = "region") -> tupl
 def read_fe_model(path: Path) -> ModelSpec:
     """Read a composed model file whose mechanics are matrices, and its law: a
     :class:`~modelgen.symbolic.spec.ModelSpec` whose ``mechanics`` is a :class:`MatrixMechanicsSpec`."""
-    composed = read_composed(path)
-    mechanics = read_matrix_mechanics(composed.mechanics)
-    law = read_law(composed.friction)
-    _check_composition(mechanics, law)
-    check_similarity_complete(law)
-    parameters, overrides = composed_parameters(composed, mechanics.parameters, law.parameters)
-    files = (composed.path, composed.mechanics, composed.friction)
-    return ModelSpec(composed.name, composed.title, composed.path, files, spec_hash(files), mechanics, law,
-                     parameters, overrides, composed.file.doc)
+    return compose(path, read_matrix_mechanics, _check_composition)
 
 
 def _check_composition(mechanics: MatrixMechanicsSpec, law: LawSpec) -> None:

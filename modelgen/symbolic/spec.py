@@ -383,6 +383,15 @@ class ModelFile:
                                   self.source)
         return out
 
+    def interval(self, value, where: str) -> tuple[float, float]:
+        """``[lo, hi]``: two finite numbers with lo < hi."""
+        if not isinstance(value, list) or len(value) != 2:
+            raise self.fail(where, "expected [lo, hi]")
+        lo, hi = (self.number(item, where) for item in value)
+        if not lo < hi:
+            raise self.fail(where, f"lower bound {lo:g} is not below the upper bound {hi:g}")
+        return lo, hi
+
     def number(self, value, where: str) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise self.fail(where, f"expected a finite number, got {value!r}")
@@ -636,11 +645,7 @@ def _fit(file: ModelFile, law: LawSpec) -> FitSpec:
         where = f"fit.bounds.{pname}"
         if pname not in law.parameters:
             raise file.fail(where, f"unknown parameter {pname!r} (parameters: {', '.join(params)})")
-        if not isinstance(value, list) or len(value) != 2:
-            raise file.fail(where, "expected [lo, hi]")
-        lo, hi = (file.number(v, where) for v in value)
-        if not lo < hi:
-            raise file.fail(where, f"lower bound {lo:g} is not below the upper bound {hi:g}")
+        lo, hi = file.interval(value, where)
         if not lo <= law.parameters[pname].default <= hi:
             raise file.fail(where, f"the default {law.parameters[pname].default:g} lies outside [{lo:g}, {hi:g}]")
         bounds[pname] = (lo, hi)
@@ -729,10 +734,17 @@ def composed_parameters(composed: ComposedFile, mechanics: dict[str, Parameter],
 
 def read_model(path: Path) -> ModelSpec:
     """Read a composed model file and the mechanics and law files it names."""
+    return compose(path, read_mechanics, _check_composition)
+
+
+def compose(path: Path, read_mechanics_file, check_composition) -> ModelSpec:
+    """A composed model file read with the mechanics reader ``read_mechanics_file(path)``
+    (symbolic or matrix mechanics) and its law, checked by ``check_composition(mechanics,
+    law)`` and for complete similarity exponents, with the ``[defaults]`` applied."""
     composed = read_composed(path)
-    mechanics = read_mechanics(composed.mechanics)
+    mechanics = read_mechanics_file(composed.mechanics)
     law = read_law(composed.friction)
-    _check_composition(mechanics, law)
+    check_composition(mechanics, law)
     check_similarity_complete(law)
     parameters, overrides = composed_parameters(composed, mechanics.parameters, law.parameters)
     files = (composed.path, composed.mechanics, composed.friction)
