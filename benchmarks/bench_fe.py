@@ -10,14 +10,18 @@ the end; times are medians of --repeat runs where timed):
    (<= 20 s); relative eigenvalue error (max over region eigenvalues, relative to the
    largest modulus) at three held-back speeds (3 pi, 4 pi, 7 pi; <= 1e-6); the same
    stability verdict; the speed-up per point of the batched reduced model over the full
-   solve (>= 50x);
+   solve (>= 50x). The reduction is the POD of the snapshots' eigenvectors followed by a
+   second-level POD of that model's own region eigenvectors at 7 speeds (no full solves,
+   included in the reduction time), which keeps the error and shrinks d;
 3. a 50 x 50 (Omega, mu) stability map (Omega in [2 pi, 8 pi], mu in [0.2, 0.6]) within
    2 minutes from scratch: the map's reduced model reuses the 3 speed snapshots of item 2
    and adds 2 full solves across the coefficient (Omega = 5 pi, mu = 0.2 and 0.6); a
    second-level reduction over a 5 x 5 grid of that model's own eigenvectors and a
    truncation to --map-dimension make each point cheap; the batched reduced eigenvalues
    run in two threads (BLAS at one thread each). "From scratch" adds item 2's reduction
-   time. The map model is checked against full solves at three points off the grid;
+   time. The map model is checked against full solves at three points off the grid; the
+   previous pipeline (6 fresh snapshots keeping region eigenvectors, d = 100) is timed and
+   checked in the same run as the baseline;
 4. P(stable) of M0 for the default friction procedure (``modelgen run`` with the Coulomb
    law on the built-in synthetic procedure, 461 applications; Omega fixed at its default
    4 pi): the coefficient mu scales the friction matrices KR and DR by mu/mu_ref with
@@ -30,7 +34,7 @@ Published for comparison (Graebner et al., ZAMM 2016, Table 2; MATLAB, 4-core i7
 error <~ 1e-6. Needs the M0 matrices (see modelgen/fe/m0.py). Usage::
 
     python benchmarks/bench_fe.py [--repeat 3] [--map 50] [--map-dimension 100] [--out DIR] [--skip-study]
-                                  [--study-range]
+                                  [--study-range] [--no-baseline]
 """
 
 from __future__ import annotations
@@ -53,6 +57,16 @@ PI = np.pi
 REGION = (-50.0, 1000.0, 0.0, 40000.0)
 PUBLISHED = {"full": 7.1, "reduce": 17.3, "per_point": 0.07}
 TARGETS = {"full": 7.0, "change": 1e-8, "reduce": 20.0, "error": 1e-6, "speedup": 50.0, "map": 120.0}
+
+
+class Solved:
+    """Full-solve eigenvalues computed once, answered as an evaluator would (for compare)."""
+
+    def __init__(self, eigenvalues):
+        self.known = eigenvalues
+
+    def eigenvalues(self, params, region):
+        return self.known
 
 
 def load() -> str:
@@ -92,22 +106,32 @@ def full_solve(model, repeat: int) -> dict:
 
 
 def speed_reduction(model, full, repeat: int) -> dict:
-    t_reduce, reduced = timed(lambda: model.reduced({"Omega": [2 * PI, 5 * PI, 8 * PI]}, REGION))
-    basis = reduced.basis
+    def build():
+        first = model.reduced({"Omega": [2 * PI, 5 * PI, 8 * PI]}, REGION)
+        return first, first.compressed({"Omega": np.linspace(2 * PI, 8 * PI, 7)}, tol=1e-6)
+
+    t_reduce, (first, reduced) = timed(build)
+    basis = first.basis
     print(f"\nPOD from 3 speed snapshots: {t_reduce:.2f} s (snapshots {basis.seconds['snapshots']:.2f} s, "
-          f"SVD {basis.seconds['svd']:.2f} s, projection {basis.seconds['projection']:.2f} s); {basis.vectors} "
-          f"snapshot vectors, d = {reduced.d}, error estimate sigma_d+1/sigma_1 = {basis.error_estimate:.1e}")
+          f"SVD {basis.seconds['svd']:.2f} s, projection {basis.seconds['projection']:.2f} s, second-level POD over "
+          f"7 speeds {reduced.basis.seconds['compression']:.2f} s); {basis.vectors} snapshot vectors, d = {first.d} "
+          f"(error estimate sigma_d+1/sigma_1 = {basis.error_estimate:.1e}), compressed to d = {reduced.d}")
     held = {"Omega": np.array([3 * PI, 4 * PI, 7 * PI])}
-    checks = compare(reduced, full, held, REGION)
-    for c, omega in zip(checks, held["Omega"]):
-        print(f"  held-back Omega = {omega / PI:.0f} pi: relative error {c['error']:.1e}, {c['n_full']} eigenvalues "
-              f"(missing {c['missing']}, extra {c['extra']}), stable full/reduced {c['stable_full']}/"
-              f"{c['stable_reduced']}, max Re {c['max_real_full']:.4f} / {c['max_real_reduced']:.4f}")
+    oracle = Solved(full.eigenvalues(held, REGION))
+    checks = compare(reduced, oracle, held, REGION)
+    for c, omega, plain in zip(checks, held["Omega"], compare(first, oracle, held, REGION)):
+        print(f"  held-back Omega = {omega / PI:.0f} pi: relative error {c['error']:.1e} (before the second level "
+              f"{plain['error']:.1e}), {c['n_full']} eigenvalues (missing {c['missing']}, extra {c['extra']}), stable "
+              f"full/reduced {c['stable_full']}/{c['stable_reduced']}, max Re {c['max_real_full']:.4f} / "
+              f"{c['max_real_reduced']:.4f}")
     points = {"Omega": np.linspace(2 * PI, 8 * PI, 40)}
     per_point = statistics.median(timed(lambda: reduced.eigenvalues(points, REGION))[0]
                                   for _ in range(repeat)) / 40
-    print(f"  reduced time per point {1e3 * per_point:.1f} ms (batch of 40, {reduced.threads} threads)")
-    return {"time": t_reduce, "reduced": reduced, "error": max(c["error"] for c in checks),
+    plain_point = statistics.median(timed(lambda: first.eigenvalues(points, REGION))[0]
+                                    for _ in range(repeat)) / 40
+    print(f"  reduced time per point {1e3 * per_point:.1f} ms (d = {reduced.d}; {1e3 * plain_point:.1f} ms at "
+          f"d = {first.d}; batch of 40, {reduced.threads} threads)")
+    return {"time": t_reduce, "reduced": reduced, "first": first, "error": max(c["error"] for c in checks),
             "same": all(c["stable_full"] == c["stable_reduced"] and not c["missing"] for c in checks),
             "per_point": per_point}
 
@@ -140,7 +164,20 @@ def stability_map_of(model, full, reduced, n: int, dimension: int, out: str | No
         os.makedirs(out, exist_ok=True)
         with open(os.path.join(out, "m0_stability_map.png"), "wb") as handle:
             handle.write(map_figure(smap, "M0: max Re λ over disc speed and friction coefficient"))
-    return {"build": t_build, "map": t_map, "error": worst}
+    return {"build": t_build, "map": t_map, "error": worst, "check": check}
+
+
+def baseline_map(model, full, n: int, dimension: int, check: dict) -> dict:
+    """The previous map pipeline, timed in the same run: 3 x 2 fresh snapshots with their
+    region eigenvectors only, truncated to ``dimension``."""
+    grid = {"Omega": np.linspace(2 * PI, 8 * PI, n), "mu": np.linspace(0.2, 0.6, n)}
+    t_build, old = timed(lambda: model.reduced({"Omega": [2 * PI, 5 * PI, 8 * PI], "mu": [0.2, 0.6]}, REGION,
+                                               keep="region", dimension=dimension))
+    t_map, _ = timed(lambda: stability_map(old, grid, REGION))
+    worst = max(c["error"] for c in compare(old, full, check, REGION))
+    print(f"baseline (previous pipeline: 6 fresh snapshots, region vectors, d = {old.d}): model {t_build:.2f} s, "
+          f"map {t_map:.2f} s, total {t_build + t_map:.2f} s; error off the grid {worst:.1e}")
+    return {"total": t_build + t_map, "error": worst}
 
 
 def default_study(path, ranges: dict | None = None) -> dict:
@@ -187,6 +224,7 @@ def main():
     ap.add_argument("--map-dimension", type=int, default=100, help="basis dimension of the map's reduced model")
     ap.add_argument("--out", default=None, help="folder for the map figure (PNG)")
     ap.add_argument("--skip-study", action="store_true", help="leave out item 4 (the study, a few minutes)")
+    ap.add_argument("--no-baseline", action="store_true", help="do not time the previous map pipeline")
     ap.add_argument("--study-range", action="store_true",
                     help="also run the study with Omega as an aleatory range [2 pi, 8 pi] (several minutes more)")
     args = ap.parse_args()
@@ -202,7 +240,9 @@ def main():
 
     a = full_solve(model, args.repeat)
     b = speed_reduction(model, a["evaluator"], args.repeat)
-    c = stability_map_of(model, a["evaluator"], b["reduced"], args.map, args.map_dimension, args.out)
+    c = stability_map_of(model, a["evaluator"], b["first"], args.map, args.map_dimension, args.out)
+    base = None if args.no_baseline else baseline_map(model, a["evaluator"], args.map, args.map_dimension,
+                                                      c["check"])
     d = None if args.skip_study else default_study(path)
     e = default_study(path, {"Omega": (2 * PI, 8 * PI)}) if args.study_range else None
     end_load = load()
@@ -226,7 +266,8 @@ def main():
         (scratch <= TARGETS["map"],
          f"{args.map} x {args.map} (Omega, mu) map from scratch: {scratch:.1f} s (3-speed reduction {b['time']:.1f} s "
          f"+ map model {c['build']:.1f} s + map {c['map']:.1f} s; <= 120 s); map model error off the grid "
-         f"{c['error']:.1e}"),
+         f"{c['error']:.1e}" + (f"; previous pipeline {base['total']:.1f} s (ratio {scratch / base['total']:.2f}), "
+                                f"error {base['error']:.1e}" if base else "")),
     ]
     if d is not None:
         rows.append((d["check"]["verdicts_agree"],

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import itertools
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -223,24 +224,22 @@ class ReducedEvaluator(MatrixEvaluator):
         """A second-level reduction: the POD (truncation ``tol``) of this model's own
         eigenvectors in ``region`` (default: its region) at the parameter sets ``points``
         (a mapping name -> scalar or (N,) array as for :meth:`eigenvalues`, or a list of
-        mappings), mapped back to the full coordinates. The eigenvectors cost dense eigenproblems of this model, not
-        full solves; the new basis spans what the region eigenvalues need over those sets
-        and drops the rest, so each set is cheaper. Measure the result with :func:`compare`
-        (between the points it interpolates, as any reduction).
+        mappings), mapped back to the full coordinates. The eigenvectors cost dense
+        eigenproblems of this model, not full solves (eigenvalues batched; without law
+        states each region eigenvector by two steps of inverse iteration on the d x d
+        ``P(λ) = λ²M_r + λD_r + K_r``, else the eigenvectors of the first-order matrix); the
+        new basis spans what the region eigenvalues need over those sets and drops the
+        rest, so each set is cheaper. Measure the result with :func:`compare` (between the
+        points it interpolates, as any reduction).
         """
         region = resolve_region(region, self.region)
         started = time.perf_counter()
         P = (snapshot_points(self.parameter_names, self.defaults, points) if not isinstance(points, dict)
              else self.parameter_array(points))
-        op = self.system.operating_point(P)
-        vectors = []
         with blas_threads(self.blas_threads):
-            A, singular = self._state_matrices(P, op)
-            for i in np.flatnonzero(op.valid & ~singular):
-                lam, Y = np.linalg.eig(A[i])
-                vectors.append(self.basis.V @ Y[:self.d, in_region(lam, region) & (lam.imag >= 0)])
+            vectors = [self.basis.V @ q for q in self._region_vectors(P, region) if q.size]
         if not vectors:
-            raise UserError("compressed: no valid set among the points", source="reduced")
+            raise UserError("compressed: no eigenvector in the region at the points", source="reduced")
         V, sigma, error, energy, modes = pod(vectors, tol)
         seconds = {**self.basis.seconds, "compression": time.perf_counter() - started}
         basis = Basis(V, sigma, error, energy, self.basis.points, int(sum(v.shape[1] for v in vectors)), seconds,
@@ -248,6 +247,43 @@ class ReducedEvaluator(MatrixEvaluator):
         basis.first_level = {"dimension": self.d, "error_estimate": self.basis.error_estimate,
                              "vectors": self.basis.vectors, "points": int(P.shape[1])}
         return ReducedEvaluator(self.model, basis, self.region)
+
+    def _region_vectors(self, P: np.ndarray, region) -> list[np.ndarray]:
+        """Per valid set of ``P``: the reduced coordinates (d, m) of its eigenvectors with
+        eigenvalues in ``region`` and ``Im λ >= 0`` (unit columns)."""
+        import scipy.linalg
+
+        op = self.system.operating_point(P)
+        A, singular = self._state_matrices(P, op)
+        ok = np.flatnonzero(op.valid & ~singular)
+        if not ok.size:
+            return []
+        lam_all = self._eigvals(A[ok])
+        M, D, K = self._structural(self.system.coefficients(P, op))
+        rng = np.random.default_rng(0)
+        out = []
+        for row, i in enumerate(ok):
+            lam = lam_all[row]
+            lam = lam[in_region(lam, region) & (lam.imag >= 0)]
+            if self.n_states:
+                values, Y = np.linalg.eig(A[i])
+                out.append(Y[:self.d, in_region(values, region) & (values.imag >= 0)])
+                continue
+            columns = []
+            for value in lam:
+                pencil = (value * value) * M[i] + value * D[i] + K[i]
+                with np.errstate(all="ignore"), warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    factors = scipy.linalg.lu_factor(pencil, check_finite=False)
+                    q = rng.standard_normal(self.d) + 0j
+                    for _ in range(2):
+                        q = scipy.linalg.lu_solve(factors, q / np.linalg.norm(q), check_finite=False)
+                if not np.all(np.isfinite(q)):  # an exactly singular factor: the eigenvector from eig
+                    values, Y = np.linalg.eig(A[i])
+                    q = Y[:self.d, int(np.argmin(np.abs(values - value)))]
+                columns.append(q / np.linalg.norm(q))
+            out.append(np.array(columns).T.reshape(self.d, len(columns)))
+        return out
 
     def matrices(self, params):
         """Reduced structural ``(M_r, D_r, K_r)``, each (N, d, d) (NaN for invalid sets)."""

@@ -115,6 +115,10 @@ def check_options(models: dict, options: FEStudyOptions) -> None:
     both = sorted(set(options.values) & set(options.ranges))
     if both:
         raise UserError(f"--set and --range both give {both[0]!r}: fix it or range it")
+    for name, m in matrix.items():
+        if options.region is None and m.region is None:
+            raise UserError(f"matrix model {name!r} declares no [analysis] region: the study does not know which "
+                            "eigenvalues decide stability", source=str(m.spec.mechanics.path))
 
 
 def stratified(n: int, lo: float, hi: float, rng: np.random.Generator) -> np.ndarray:
@@ -295,7 +299,7 @@ class FEStability:
         """Snapshot parameter sets: ``levels`` of the study's sets, those whose operating
         coefficient lies nearest to ``levels`` evenly spaced values from the smallest to the
         largest (both ends included), each at ``levels`` values of every ranged parameter
-        (its ends and evenly between)."""
+        (the ends of its values over the usable sets, and evenly between)."""
         levels = levels or self.options.levels
         coefficient = mu0[valid]
         targets = np.linspace(coefficient.min(), coefficient.max(), levels) if levels > 1 else \
@@ -303,9 +307,11 @@ class FEStability:
         picks = valid[np.unique(np.abs(coefficient[None, :] - targets[:, None]).argmin(axis=1))]
         picks = picks[np.argsort(mu0[picks], kind="stable")]
         distinct = [picks[0]] + [j for a, j in zip(picks, picks[1:]) if abs(mu0[j] - mu0[a]) > 1e-9 * abs(mu0[a])]
-        names = self.full.parameter_names
-        axes = {k: np.linspace(lo, hi, levels) if levels > 1 else np.array([0.5 * (lo + hi)])
-                for k, (lo, hi) in sorted(self.ranges.items())}
+        names = list(self.full.parameter_names)
+        axes = {}
+        for k in sorted(self.ranges):  # over the values of the usable sets (a range may reach invalid ones)
+            lo, hi = P[names.index(k), valid].min(), P[names.index(k), valid].max()
+            axes[k] = np.linspace(lo, hi, levels) if levels > 1 else np.array([0.5 * (lo + hi)])
         points = []
         for j in distinct:
             base = dict(zip(names, P[:, j]))
