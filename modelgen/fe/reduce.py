@@ -19,6 +19,10 @@
    ``V^T K_k V`` (d x d), the contact rows ``n_k V``, ``s_k V`` and the force column
    ``V^T g_k``. A parameter set then costs the coefficients, a d x d assembly and one
    dense eigenvalue problem.
+4. **Compression** (optional, :meth:`ReducedEvaluator.compressed`): the POD of the reduced
+   model's own region eigenvectors at many parameter sets (dense eigenproblems, no full
+   solves) gives a smaller basis for the same region eigenvalues: the snapshot discs'
+   neighbours make the first basis robust, the second keeps what the region needs.
 
 The reduced evaluator solves, batched over sets, the first-order form
 ``y' = A y`` with ``y = (q, q', s)`` of the projected bordered QEP (``μ̃`` eliminated)::
@@ -37,15 +41,15 @@ from __future__ import annotations
 
 import itertools
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import UserError
-from ..evaluator import Evaluator
 from ..parameters import broadcast
-from .cea import CEAOptions, in_region, sort_descending
-from .evaluator import max_real_of, operating_values, resolve_region
+from .cea import CEAOptions, blas_threads, companion, finite_pencil_eigenvalues, in_region, sort_descending
+from .evaluator import MatrixEvaluator, max_real_of, resolve_region
 
 CHUNK = 256
 SINGULAR_MASS = 1e-12
@@ -66,6 +70,8 @@ class Basis:
     vectors: int
     seconds: dict = field(default_factory=dict)
     modes: np.ndarray | None = field(default=None, repr=False)  # every left singular vector (n, rank)
+    #: the snapshot eigenvectors per snapshot point (complex (n, m_i) each), for reuse
+    snapshot_vectors: list = field(default_factory=list, repr=False)
 
     @property
     def dimension(self) -> int:
@@ -79,7 +85,7 @@ class Basis:
         d = int(dimension)
         return Basis(self.modes[:, :d], sigma, float(sigma[d] / sigma[0]) if d < sigma.size else 0.0,
                      float(np.sqrt(np.sum(sigma[d:] ** 2) / np.sum(sigma ** 2))), self.points, self.vectors,
-                     dict(self.seconds), self.modes)
+                     dict(self.seconds), self.modes, self.snapshot_vectors)
 
 
 def snapshot_points(parameter_names, defaults, snapshots) -> np.ndarray:
@@ -131,24 +137,27 @@ def pod(vectors: list[np.ndarray], tol: float = 1e-5, dimension: int | None = No
 
 
 def reduce(model, snapshots, region=None, *, tol: float = 1e-5, dimension: int | None = None,
-           options: CEAOptions | None = None, executor=None, snapshot_region=None, keep: str = "found"):
+           options: CEAOptions | None = None, executor=None, snapshot_region=None, keep: str = "found",
+           reuse=None):
     """Build the :class:`ReducedEvaluator` of ``model`` (see module doc).
 
     ``region``: the reduced evaluator's default region (default: the model file's);
     ``snapshot_region``: where the snapshot solves look (default: ``region``);
     ``tol`` / ``dimension``: truncation; ``executor``: spreads the snapshot solves;
     ``keep``: ``"found"`` (every accepted eigenvector of the trusted discs) or ``"region"``
-    (only those in the snapshot region).
+    (only those in the snapshot region); ``reuse``: a reduced evaluator of the same model
+    whose snapshot vectors join the new ones (its full solves are not repeated).
     """
     if keep not in ("found", "region"):
         raise UserError(f"keep={keep!r}: choose 'found' or 'region'", source="reduced")
-    from .cea import _blas_threads
+    if reuse is not None and (reuse.model.spec.hash != model.spec.hash or not reuse.basis.snapshot_vectors):
+        raise UserError("reuse: a reduced evaluator of the same model (with its snapshot vectors) is needed",
+                        source="reduced")
+    with blas_threads(1 if options is None else options.blas_threads):
+        return _reduce(model, snapshots, region, tol, dimension, options, executor, snapshot_region, keep, reuse)
 
-    with _blas_threads(1 if options is None else options.blas_threads):
-        return _reduce(model, snapshots, region, tol, dimension, options, executor, snapshot_region, keep)
 
-
-def _reduce(model, snapshots, region, tol, dimension, options, executor, snapshot_region, keep):
+def _reduce(model, snapshots, region, tol, dimension, options, executor, snapshot_region, keep, reuse):
     from .evaluator import SparseEvaluator
 
     full = SparseEvaluator(model, options)
@@ -164,30 +173,30 @@ def _reduce(model, snapshots, region, tol, dimension, options, executor, snapsho
     solved = time.perf_counter()
     n = model.system.n
     vectors = [r.found[:n] if keep == "found" else r.vectors[:n, r.eigenvalues.imag >= 0] for r in results]
+    points = [dict(zip(full.parameter_names, column)) for column in P.T]
+    if reuse is not None:
+        vectors = list(reuse.basis.snapshot_vectors) + vectors
+        points = list(reuse.basis.points) + points
     V, sigma, error, energy, modes = pod(vectors, tol, dimension)
     decomposed = time.perf_counter()
-    points = [dict(zip(full.parameter_names, column)) for column in P.T]
-    basis = Basis(V, sigma, error, energy, points, int(sum(v.shape[1] for v in vectors)), modes=modes)
+    basis = Basis(V, sigma, error, energy, points, int(sum(v.shape[1] for v in vectors)), modes=modes,
+                  snapshot_vectors=vectors)
     reduced = ReducedEvaluator(model, basis, region)
     basis.seconds = {"snapshots": solved - started, "svd": decomposed - solved,
                      "projection": time.perf_counter() - decomposed}
-    basis.snapshot_eigenvalues = [r.eigenvalues for r in results]
+    basis.snapshot_eigenvalues = (list(getattr(reuse.basis, "snapshot_eigenvalues", [])) if reuse is not None
+                                  else []) + [r.eigenvalues for r in results]
     return reduced
 
 
-class ReducedEvaluator(Evaluator):
+class ReducedEvaluator(MatrixEvaluator):
     """Eigenvalues of the POD-projected model, batched over parameter sets (module doc)."""
 
     backend = "reduced"
 
     def __init__(self, model, basis: Basis, region=None):
-        self.model = model
-        self.system = model.system
+        super().__init__(model, region)
         self.basis = basis
-        self.region = region if region is not None else model.region
-        self.parameter_names = tuple(model.parameters)
-        self.parameters = dict(model.parameters)
-        self.defaults = self.parameters
         V = basis.V
         self.d = V.shape[1]
         self.terms = {key: np.array([V.T @ (A @ V) for A in block.matrices]).reshape(-1, self.d, self.d)
@@ -211,14 +220,70 @@ class ReducedEvaluator(Evaluator):
         """The evaluator of the same snapshots truncated to ``dimension``."""
         return ReducedEvaluator(self.model, self.basis.truncated(dimension), self.region)
 
-    def validity(self, params):
-        """``(valid bool (N,), reason str (N,))`` of the operating point."""
-        op = self.system.operating_point(self.parameter_array(params))
-        return op.valid, op.reason
+    def compressed(self, points, tol: float = 1e-5, region=None) -> ReducedEvaluator:
+        """A second-level reduction: the POD (truncation ``tol``) of this model's own
+        eigenvectors in ``region`` (default: its region) at the parameter sets ``points``
+        (a mapping name -> scalar or (N,) array as for :meth:`eigenvalues`, or a list of
+        mappings), mapped back to the full coordinates. The eigenvectors cost dense
+        eigenproblems of this model, not full solves (eigenvalues batched; without law
+        states each region eigenvector by two steps of inverse iteration on the d x d
+        ``P(λ) = λ²M_r + λD_r + K_r``, else the eigenvectors of the first-order matrix); the
+        new basis spans what the region eigenvalues need over those sets and drops the
+        rest, so each set is cheaper. Measure the result with :func:`compare` (between the
+        points it interpolates, as any reduction).
+        """
+        region = resolve_region(region, self.region)
+        started = time.perf_counter()
+        P = (snapshot_points(self.parameter_names, self.defaults, points) if not isinstance(points, dict)
+             else self.parameter_array(points))
+        with blas_threads(self.blas_threads):
+            vectors = [self.basis.V @ q for q in self._region_vectors(P, region) if q.size]
+        if not vectors:
+            raise UserError("compressed: no eigenvector in the region at the points", source="reduced")
+        V, sigma, error, energy, modes = pod(vectors, tol)
+        seconds = {**self.basis.seconds, "compression": time.perf_counter() - started}
+        basis = Basis(V, sigma, error, energy, self.basis.points, int(sum(v.shape[1] for v in vectors)), seconds,
+                      modes, self.basis.snapshot_vectors)
+        basis.first_level = {"dimension": self.d, "error_estimate": self.basis.error_estimate,
+                             "vectors": self.basis.vectors, "points": int(P.shape[1])}
+        return ReducedEvaluator(self.model, basis, self.region)
 
-    def equilibrium(self, params) -> dict:
-        """Operating point: the coefficient, the contact values and the law's states, each (N,)."""
-        return operating_values(self.model, self.parameter_array(params))
+    def _region_vectors(self, P: np.ndarray, region) -> list[np.ndarray]:
+        """Per valid set of ``P``: the reduced coordinates (d, m) of its eigenvectors with
+        eigenvalues in ``region`` and ``Im λ >= 0`` (unit columns)."""
+        import scipy.linalg
+
+        op = self.system.operating_point(P)
+        A, singular = self._state_matrices(P, op)
+        ok = np.flatnonzero(op.valid & ~singular)
+        if not ok.size:
+            return []
+        lam_all = self._eigvals(A[ok])
+        M, D, K = self._structural(self.system.coefficients(P, op))
+        rng = np.random.default_rng(0)
+        out = []
+        for row, i in enumerate(ok):
+            lam = lam_all[row]
+            lam = lam[in_region(lam, region) & (lam.imag >= 0)]
+            if self.n_states:
+                values, Y = np.linalg.eig(A[i])
+                out.append(Y[:self.d, in_region(values, region) & (values.imag >= 0)])
+                continue
+            columns = []
+            for value in lam:
+                pencil = (value * value) * M[i] + value * D[i] + K[i]
+                with np.errstate(all="ignore"), warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    factors = scipy.linalg.lu_factor(pencil, check_finite=False)
+                    q = rng.standard_normal(self.d) + 0j
+                    for _ in range(2):
+                        q = scipy.linalg.lu_solve(factors, q / np.linalg.norm(q), check_finite=False)
+                if not np.all(np.isfinite(q)):  # an exactly singular factor: the eigenvector from eig
+                    values, Y = np.linalg.eig(A[i])
+                    q = Y[:self.d, int(np.argmin(np.abs(values - value)))]
+                columns.append(q / np.linalg.norm(q))
+            out.append(np.array(columns).T.reshape(self.d, len(columns)))
+        return out
 
     def matrices(self, params):
         """Reduced structural ``(M_r, D_r, K_r)``, each (N, d, d) (NaN for invalid sets)."""
@@ -277,13 +342,11 @@ class ReducedEvaluator(Evaluator):
 
     def all_eigenvalues(self, params) -> list[np.ndarray]:
         """Every eigenvalue of the reduced model per set (complex, descending real part)."""
-        from .cea import _blas_threads
-
         P = self.parameter_array(params)
         n = P.shape[1]
         size = min(CHUNK, max(1, -(-n // max(self.threads, 1))))
         blocks = [P[:, start:start + size] for start in range(0, n, size)]
-        with _blas_threads(self.blas_threads):
+        with blas_threads(self.blas_threads):
             if self.threads > 1 and len(blocks) > 1:
                 from concurrent.futures import ThreadPoolExecutor
 
@@ -338,11 +401,9 @@ class ReducedEvaluator(Evaluator):
             law = op.law
             M, D, K = (X.toarray() for X in border(sp.csr_matrix(M), sp.csr_matrix(D), sp.csr_matrix(K), Nr, Sr,
                                                    row("force"), law.A[0], law.B[0], law.c_s[0], law.c_u[0]))
-        m = M.shape[0]
-        A = np.block([[np.zeros((m, m)), np.eye(m)], [-K, -D]])
-        B = np.block([[np.eye(m), np.zeros((m, m))], [np.zeros((m, m)), M]])
+        A, B = companion(M, D, K)
         alpha, beta = scipy.linalg.eig(A, B, right=False, homogeneous_eigvals=True)
-        finite = np.abs(beta) > 1e-13 * np.abs(alpha)
+        finite = finite_pencil_eigenvalues(alpha, beta)
         return alpha[finite] / beta[finite]
 
     def eigenvalues(self, params, region=None) -> list[np.ndarray]:
@@ -351,14 +412,6 @@ class ReducedEvaluator(Evaluator):
         return [lam if np.isnan(lam.real).any() else lam[in_region(lam, region)]
                 for lam in self.all_eigenvalues(params)]
 
-    def max_real(self, params, region=None) -> np.ndarray:
-        """Largest real part in the region per set (N,): -inf without eigenvalues, NaN if invalid."""
-        return max_real_of(self.eigenvalues(params, region))
-
-    def modes(self, params, region=None):
-        from ..evaluator import modal_data as modes
-
-        return [modes(lam) for lam in self.eigenvalues(params, region)]
 
 
 def compare(reduced: ReducedEvaluator, full, params, region=None) -> list[dict]:

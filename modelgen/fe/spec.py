@@ -11,7 +11,8 @@ A matrix mechanics file describes a linearised structure by FE matrices (see
     [assembly]    M, D, K: expressions affine in the matrices
     [friction]    coefficient = "mu"; force = affine vector expression (df/dmu, optional)
     [contact.Q]   value (operating point), displacement, velocity (row vectors; optional)
-    [analysis]    region = [re_lo, re_hi, im_lo, im_hi]   (optional default region)
+    [analysis]    region = [re_lo, re_hi, im_lo, im_hi] (default region); ranges = { name = [lo, hi] }
+                  (the study's aleatory operating ranges); assumptions = ["...", ...] (shown in reports)
     [[validity]]  conditions on parameters, definitions, the coefficient and contact values
 
 The composed model file is the same ``[model]`` file as for symbolic mechanics.
@@ -30,13 +31,15 @@ from ..errors import ModelFileError
 from ..symbolic.spec import (
     Condition,
     LawSpec,
+    ModelFile,
+    ModelSpec,
     Parameter,
     Quantity,
-    _declare,
-    _File,
-    read_law,
+    check_law_inputs,
+    check_law_names,
+    compose,
+    declare,
     read_toml,
-    spec_hash,
 )
 from . import affine
 
@@ -85,25 +88,13 @@ class MatrixMechanicsSpec:
     validity: tuple[Condition, ...]
     region: tuple[float, float, float, float] | None
     document: dict = field(repr=False, default_factory=dict)
+    #: ``[analysis] ranges``: parameter -> (lo, hi), the study's aleatory operating ranges
+    ranges: dict = field(default_factory=dict)
+    #: ``[analysis] assumptions``: statements the report shows beside the FE results
+    assumptions: tuple[str, ...] = ()
 
     def matrix_key(self, name: str) -> str:
         return f"matrices.{name}"
-
-
-@dataclass(frozen=True)
-class FEModelSpec:
-    """A composed model whose mechanics are matrices (fields as :class:`modelgen.symbolic.spec.ModelSpec`)."""
-
-    name: str
-    title: str
-    path: Path
-    files: tuple[Path, ...]
-    hash: str
-    mechanics: MatrixMechanicsSpec
-    law: LawSpec
-    parameters: dict[str, Parameter]
-    overrides: dict[str, float]
-    document: dict = field(repr=False, default_factory=dict)
 
 
 # --------------------------------------------------------------------------- detection
@@ -130,7 +121,7 @@ _TOP_KEYS = {"mechanics", "parameters", "definitions", "matrices", "symmetry", "
 
 def read_matrix_mechanics(path: Path) -> MatrixMechanicsSpec:
     """Read and check a matrix mechanics file (see module doc); matrices are not read here."""
-    file = _File(path, read_toml(path))
+    file = ModelFile(path, read_toml(path))
     file.unknown_keys(file.doc, _TOP_KEYS, "")
     head = file.table("mechanics", required=True)
     file.unknown_keys(head, {"name", "title", "description", "reference", "kind"}, "mechanics")
@@ -143,7 +134,7 @@ def read_matrix_mechanics(path: Path) -> MatrixMechanicsSpec:
     friction = file.table("friction")
     file.unknown_keys(friction, {"coefficient", "force"}, "friction")
     coefficient = file.ident(file.text(friction, "coefficient", "friction"), "friction.coefficient")
-    _declare(file, names, [coefficient], "friction.coefficient")
+    declare(file, names, [coefficient], "friction.coefficient")
     definitions = file.definitions("definitions", names, set())
     scalars = set(names)
 
@@ -154,14 +145,14 @@ def read_matrix_mechanics(path: Path) -> MatrixMechanicsSpec:
     force = None
     if "force" in friction:
         force = _affine(file, friction["force"], "friction.force", scalars | set(contact), matrices)
-    region = _region(file)
+    region, ranges, assumptions = _analysis(file, parameters)
     validity = file.conditions(scalars | set(contact), set())
     return MatrixMechanicsSpec(name, file.text(head, "title", "mechanics", False, name), path, parameters,
                                definitions, matrices, symmetric, skew, tolerance, assembly, coefficient, force,
-                               contact, validity, region, file.doc)
+                               contact, validity, region, file.doc, ranges, assumptions)
 
 
-def _matrix_table(file: _File, names: set[str]) -> dict[str, str]:
+def _matrix_table(file: ModelFile, names: set[str]) -> dict[str, str]:
     table = file.table("matrices", required=True)
     if not table:
         raise file.fail("matrices", "declare at least one matrix")
@@ -179,7 +170,7 @@ def _matrix_table(file: _File, names: set[str]) -> dict[str, str]:
     return out
 
 
-def _symmetry(file: _File, matrices: dict) -> tuple[tuple, tuple, float]:
+def _symmetry(file: ModelFile, matrices: dict) -> tuple[tuple, tuple, float]:
     table = file.table("symmetry")
     file.unknown_keys(table, {"symmetric", "skew", "tolerance"}, "symmetry")
     lists = []
@@ -202,7 +193,7 @@ def _symmetry(file: _File, matrices: dict) -> tuple[tuple, tuple, float]:
     return lists[0], lists[1], tolerance
 
 
-def _affine(file: _File, value, where: str, scalars: set[str], matrices: dict) -> Affine:
+def _affine(file: ModelFile, value, where: str, scalars: set[str], matrices: dict) -> Affine:
     if not isinstance(value, str):
         raise file.fail(where, f"expected an expression string, got {type(value).__name__}")
     tree = expressions.parse(value, source=file.source, key=where, names=scalars | set(matrices))
@@ -210,7 +201,7 @@ def _affine(file: _File, value, where: str, scalars: set[str], matrices: dict) -
     return Affine(value.strip(), terms)
 
 
-def _assembly(file: _File, scalars: set[str], matrices: dict) -> dict[str, Affine]:
+def _assembly(file: ModelFile, scalars: set[str], matrices: dict) -> dict[str, Affine]:
     table = file.table("assembly", required=True)
     file.unknown_keys(table, set(ASSEMBLY_KEYS), "assembly")
     out = {}
@@ -226,7 +217,7 @@ def _assembly(file: _File, scalars: set[str], matrices: dict) -> dict[str, Affin
     return out
 
 
-def _contact(file: _File, scalars: set[str], names: set[str], matrices: dict) -> dict[str, ContactQuantity]:
+def _contact(file: ModelFile, scalars: set[str], names: set[str], matrices: dict) -> dict[str, ContactQuantity]:
     out: dict[str, ContactQuantity] = {}
     for qname, entry in file.table("contact").items():
         where = f"contact.{qname}"
@@ -249,16 +240,27 @@ def _contact(file: _File, scalars: set[str], names: set[str], matrices: dict) ->
     return out
 
 
-def _region(file: _File) -> tuple[float, float, float, float] | None:
+def _analysis(file: ModelFile, parameters: dict) -> tuple:
+    """``[analysis]``: the default region, the study's operating ranges and the assumptions."""
     table = file.table("analysis")
-    file.unknown_keys(table, {"region"}, "analysis")
-    if "region" not in table:
-        return None
-    value = table["region"]
-    if not isinstance(value, list) or len(value) != 4:
-        raise file.fail("analysis.region", "expected [re_lo, re_hi, im_lo, im_hi] (1/s, rad/s)")
-    numbers = tuple(file.number(item, "analysis.region") for item in value)
-    return check_region(numbers, source=file.source, key="analysis.region")
+    file.unknown_keys(table, {"region", "ranges", "assumptions"}, "analysis")
+    region = None
+    if "region" in table:
+        value = table["region"]
+        if not isinstance(value, list) or len(value) != 4:
+            raise file.fail("analysis.region", "expected [re_lo, re_hi, im_lo, im_hi] (1/s, rad/s)")
+        numbers = tuple(file.number(item, "analysis.region") for item in value)
+        region = check_region(numbers, source=file.source, key="analysis.region")
+    ranges = {}
+    for pname, value in file.table("analysis.ranges").items():
+        where = f"analysis.ranges.{pname}"
+        if pname not in parameters:
+            raise file.fail(where, f"unknown parameter {pname!r} (parameters: {', '.join(parameters)})")
+        ranges[pname] = file.interval(value, where)
+    assumptions = table.get("assumptions", [])
+    if not isinstance(assumptions, list) or not all(isinstance(item, str) and item.strip() for item in assumptions):
+        raise file.fail("analysis.assumptions", "expected an array of non-empty strings")
+    return region, ranges, tuple(item.strip() for item in assumptions)
 
 
 def check_region(region, *, source: str = "region", key: str = "region") -> tuple[float, float, float, float]:
@@ -283,55 +285,16 @@ def check_region(region, *, source: str = "region", key: str = "region") -> tupl
 # --------------------------------------------------------------------------- composed model
 
 
-def read_fe_model(path: Path) -> FEModelSpec:
-    """Read a composed model file whose mechanics are matrices, and its law."""
-    path = Path(path).resolve()
-    file = _File(path, read_toml(path))
-    file.unknown_keys(file.doc, {"model", "defaults"}, "")
-    head = file.table("model", required=True)
-    file.unknown_keys(head, {"name", "title", "description", "mechanics", "friction"}, "model")
-    name = file.ident(file.text(head, "name", "model"), "model.name")
-    paths = {}
-    for key in ("mechanics", "friction"):
-        relative = file.text(head, key, "model")
-        target = (file.path.parent / relative).resolve()
-        if not target.is_file():
-            raise file.fail(f"model.{key}", f"file {relative!r} not found beside the model file ({target})")
-        paths[key] = target
-    mechanics = read_matrix_mechanics(paths["mechanics"])
-    law = read_law(paths["friction"])
-    _check_composition(mechanics, law)
-    parameters = dict(mechanics.parameters)
-    parameters.update(law.parameters)
-    overrides = {}
-    for pname, value in file.table("defaults").items():
-        where = f"defaults.{pname}"
-        if pname not in parameters:
-            raise file.fail(where, f"unknown parameter {pname!r} (parameters: {', '.join(parameters)})")
-        overrides[pname] = file.number(value, where)
-        old = parameters[pname]
-        parameters[pname] = Parameter(old.name, overrides[pname], old.unit, old.description, file.source)
-    files = (path, paths["mechanics"], paths["friction"])
-    return FEModelSpec(name, file.text(head, "title", "model", False, name), path, files, spec_hash(files),
-                       mechanics, law, parameters, overrides, file.doc)
+def read_fe_model(path: Path) -> ModelSpec:
+    """Read a composed model file whose mechanics are matrices, and its law: a
+    :class:`~modelgen.symbolic.spec.ModelSpec` whose ``mechanics`` is a :class:`MatrixMechanicsSpec`."""
+    return compose(path, read_matrix_mechanics, _check_composition)
 
 
 def _check_composition(mechanics: MatrixMechanicsSpec, law: LawSpec) -> None:
-    law_file = _File(law.path, law.document)
-    missing = [q for q in law.inputs if q not in mechanics.contact]
-    if missing:
-        provided = ", ".join(mechanics.contact) or "none"
-        raise law_file.fail("law.inputs", f"the law uses contact quantity {missing[0]!r} which mechanics "
-                                          f"{mechanics.name!r} ({mechanics.path.name}) does not provide in "
-                                          f"[contact] (provides: {provided})")
-    mech_names = (set(mechanics.parameters) | set(mechanics.definitions) | set(mechanics.matrices)
-                  | set(mechanics.contact))
-    for kind, names in (("parameters", law.parameters), ("definitions", law.definitions),
-                        ("states", [s.name for s in law.states])):
-        for lname in names:
-            if lname in mech_names:
-                raise law_file.fail(f"{kind}.{lname}", f"{kind[:-1]} {lname!r} clashes with a name of mechanics "
-                                                       f"{mechanics.name!r}")
+    check_law_inputs(law, mechanics.name, mechanics.path.name, list(mechanics.contact), " in [contact]")
+    check_law_names(law, mechanics.name, set(mechanics.parameters) | set(mechanics.definitions)
+                    | set(mechanics.matrices) | set(mechanics.contact))
     coupled = law_is_coupled(law)
     if coupled and mechanics.force is None:
         raise ModelFileError(f"key 'friction.force': law {law.name!r} {coupled}: give the friction force per unit "

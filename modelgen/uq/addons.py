@@ -39,8 +39,12 @@ def run_addons(studies: dict, sims: dict, options, stages: Stages) -> dict:
     """Add the entries to every ``ms.summary`` (and its applications.csv columns); returns
     ``{"decomposition": dict | None, "frozen": {model with states: Frozen}}``."""
     for k, ms in enumerate(studies.values()):
-        _checks(ms, k, options, stages)
-    frozen = _frozen_limits(studies, options.backend)
+        if ms.fe is not None:
+            _matrix_model_entries(ms, options)
+        else:
+            _checks(ms, k, options, stages)
+    symbolic = {name: ms for name, ms in studies.items() if ms.fe is None}
+    frozen = _frozen_limits(symbolic, options.backend)
     for name, ms in studies.items():
         if name in sims:
             ms.columns["scale_factor"] = np.where(np.isfinite(ms.nominal), _scale(ms), np.nan)
@@ -50,9 +54,24 @@ def run_addons(studies: dict, sims: dict, options, stages: Stages) -> dict:
             ms.columns["max_re_frozen"] = f.max_re
     if options.sweeps:
         with stages.stage("sweeps"):
-            for name in studies:
-                _sweeps(studies, name, sims.get(name), frozen.get(name, Frozen()), options.backend)
-    return {"decomposition": _decomposition(studies, frozen, options.backend), "frozen": frozen}
+            for name in symbolic:
+                _sweeps(symbolic, name, sims.get(name), frozen.get(name, Frozen()), options.backend)
+    return {"decomposition": _decomposition(symbolic, frozen, options.backend), "frozen": frozen}
+
+
+#: why the add-ons that re-evaluate the generated evaluator are not run for a matrix model
+MATRIX_MODEL_REASON = ("not run for a matrix (FE) model: this check re-evaluates max Re through the generated "
+                       "evaluator of a symbolic model, which a matrix model does not have")
+
+
+def _matrix_model_entries(ms, options) -> None:
+    """The add-on entries of a matrix model, each saying that and why it was not run."""
+    if options.extremes_check:
+        ms.summary["fuzzy"]["extremes_check"] = {"run": False, "reason": MATRIX_MODEL_REASON}
+    if options.identification_draws > 0:
+        ms.summary["identification"] = {"available": False, "reason": MATRIX_MODEL_REASON}
+    if options.sweeps and ms.n_law_states():
+        ms.summary["time_scale_sweep"] = {"available": False, "reason": MATRIX_MODEL_REASON}
 
 
 def _checks(ms, index: int, options, stages: Stages) -> None:

@@ -31,7 +31,7 @@ DEFAULT_DRAWS = propagation.DEFAULT_DRAWS
 
 
 def _law(ms):
-    return registry.model(ms.source or ms.name).symbolic.friction_law
+    return registry.model(ms.source or ms.name).law
 
 
 def _unit_factors(ms, s: np.ndarray) -> np.ndarray:

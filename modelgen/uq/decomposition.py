@@ -33,7 +33,7 @@ from .operating import steady_coefficient
 
 def constant_coefficient_parameter(model) -> str | None:
     """The parameter that is the law's coefficient when the law is a bare constant, else None."""
-    law = model.symbolic.friction_law
+    law = model.law
     if law.states or law.inputs:
         return None
     name = str(law.coefficient)
@@ -85,7 +85,7 @@ def frozen_limit(plain, rich, backend: str) -> tuple[np.ndarray | None, np.ndarr
         ok = usable & np.isfinite(mu0)
         if ok.any():
             others = {k: np.full(int(ok.sum()), v) for k, v in pm.parameters.items()
-                      if k in {str(p) for p in pm.symbolic.friction_law.params} and k != coefficient}
+                      if k in {str(p) for p in pm.law.params} and k != coefficient}
             ev = registry.evaluator(plain.source or plain.name, backend)
             out[ok] = np.asarray(ev.max_real({**others, coefficient: mu0[ok]}), dtype=np.float64)
     return out, mu0, ""

@@ -98,7 +98,7 @@ def similarity(apps, model, backend: str, choice: str = DEFAULT_CHOICE) -> Simil
     from ..data import scaling
 
     check_choice(choice)
-    law = model.symbolic.friction_law
+    law = model.law
     n = len(apps)
     if choice == "model" and law.similarity is None:
         return Similarity(choice, np.ones(n), None, np.full(n, np.nan), None, _entry_model_only(model))
@@ -174,7 +174,7 @@ def steady_coefficient(model_name: str, params: dict, backend: str = "auto") -> 
     import sympy
 
     model = registry.model(model_name)
-    law = model.symbolic.friction_law
+    law = model.law
     n = len(next(iter(params.values()))) if params else 1
     values = {k: np.broadcast_to(np.asarray(v, dtype=np.float64), (n,)) for k, v in model.parameters.items()}
     values.update({k: np.asarray(v, dtype=np.float64).reshape(n) for k, v in params.items()})
@@ -241,7 +241,7 @@ def reference_sweep(ms, sim: Similarity, backend: str, points: int = REFERENCE_P
     """
     from ..data import scaling
 
-    law = registry.model(ms.source or ms.name).symbolic.friction_law
+    law = registry.model(ms.source or ms.name).law
     if sim.q_model is None:
         return {"available": False, "reason": f"law {law.name!r} declares no [similarity]"}
     usable = np.isfinite(ms.nominal) & np.isfinite(sim.q_applications) & (sim.q_applications > 0)
@@ -290,7 +290,7 @@ def time_scale_sweep(ms, s: np.ndarray, backend: str, frozen: np.ndarray | None 
     from ..data import scaling
 
     model = registry.model(ms.source or ms.name)
-    law = model.symbolic.friction_law
+    law = model.law
     if not law.states:
         return {"available": False, "reason": f"law {law.name!r} has no states: its coefficient follows the "
                                               "mechanics instantly, there is no rate to scale"}
