@@ -159,9 +159,7 @@ def _matrix_table(file: ModelFile, names: set[str]) -> dict[str, str]:
     out = {}
     for mname, reference in table.items():
         where = f"matrices.{mname}"
-        file.ident(mname, where)
-        if mname in names:
-            raise file.fail(where, f"{mname!r} is already declared (parameter, definition or coefficient)")
+        file.new_name(mname, where, names, " (parameter, definition or coefficient)")
         if not isinstance(reference, str) or not reference.strip():
             raise file.fail(where, "expected a matrix reference string \"file.mat:variable\", \"file.mtx\", "
                                    "\"file.npz\" or \"file.npz:member\"")
@@ -221,9 +219,7 @@ def _contact(file: ModelFile, scalars: set[str], names: set[str], matrices: dict
     out: dict[str, ContactQuantity] = {}
     for qname, entry in file.table("contact").items():
         where = f"contact.{qname}"
-        file.ident(qname, where)
-        if qname in names:
-            raise file.fail(where, f"{qname!r} is already declared")
+        file.new_name(qname, where, names)
         if not isinstance(entry, dict):
             raise file.fail(where, "expected a table {value = ..., displacement = ..., velocity = ...}")
         file.unknown_keys(entry, {"value", "displacement", "velocity", "unit", "description"}, where)
@@ -251,12 +247,8 @@ def _analysis(file: ModelFile, parameters: dict) -> tuple:
             raise file.fail("analysis.region", "expected [re_lo, re_hi, im_lo, im_hi] (1/s, rad/s)")
         numbers = tuple(file.number(item, "analysis.region") for item in value)
         region = check_region(numbers, source=file.source, key="analysis.region")
-    ranges = {}
-    for pname, value in file.table("analysis.ranges").items():
-        where = f"analysis.ranges.{pname}"
-        if pname not in parameters:
-            raise file.fail(where, f"unknown parameter {pname!r} (parameters: {', '.join(parameters)})")
-        ranges[pname] = file.interval(value, where)
+    ranges = {pname: file.interval(value, where)
+              for pname, value, where in file.parameter_entries("analysis.ranges", parameters)}
     assumptions = table.get("assumptions", [])
     if not isinstance(assumptions, list) or not all(isinstance(item, str) and item.strip() for item in assumptions):
         raise file.fail("analysis.assumptions", "expected an array of non-empty strings")

@@ -36,6 +36,7 @@ import math
 import re
 import tomllib
 import unicodedata
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -362,6 +363,35 @@ class ModelFile:
                                    "starting with a letter: it becomes file names and C symbols)")
         return canonical
 
+    def new_name(self, name: str, where: str, names: set[str], declared_as: str = "") -> str:
+        """A name being declared at ``where``: usable (:meth:`ident`) and not yet among ``names``
+        (not added to them); ``declared_as`` ends the clash message (e.g. " (parameter, ...)")."""
+        canonical = self.ident(name, where)
+        if canonical in names:
+            raise self.fail(where, f"{canonical!r} is already declared{declared_as}")
+        return canonical
+
+    def parameter_entries(self, key: str, parameters) -> Iterator[tuple[str, object, str]]:
+        """The entries ``(name, value, where)`` of the table ``key``, whose keys must be among
+        ``parameters`` (names, listed in that order by the error); each is checked as it is reached."""
+        for pname, value in self.table(key).items():
+            where = f"{key}.{pname}"
+            if pname not in parameters:
+                raise self.fail(where, f"unknown parameter {pname!r} (parameters: {', '.join(parameters)})")
+            yield pname, value, where
+
+    def expression_record(self, entry, where: str, scopes: dict[str, dict], shape: str) -> tuple[dict, str, str]:
+        """A table ``{<key> = "expression", ..., unit = "...", description = "..."}`` (``shape``
+        shows it in the error): ``({key: tree}, unit, description)``. ``scopes``: expression key ->
+        the keywords of :func:`expressions.parse` (``names``, ``coordinates``), parsed in that order."""
+        if not isinstance(entry, dict):
+            raise self.fail(where, f"expected a table {shape}")
+        self.unknown_keys(entry, {*scopes, "unit", "description"}, where)
+        trees = {key: expressions.parse(self.text(entry, key, where), source=self.source, key=f"{where}.{key}",
+                                        **scope)
+                 for key, scope in scopes.items()}
+        return trees, self.text(entry, "unit", where, False), self.text(entry, "description", where, False)
+
     def unknown_keys(self, table: dict, allowed: set[str], where: str) -> None:
         extra = sorted(set(table) - allowed)
         if extra:
@@ -404,9 +434,7 @@ class ModelFile:
         out: dict[str, Quantity] = {}
         for name, value in table.items():
             where = f"{key}.{name}"
-            self.ident(name, where)
-            if name in names:
-                raise self.fail(where, f"{name!r} is already declared")
+            self.new_name(name, where, names)
             del pending[name]
             text, unit, description = self.expression_entry(value, where)
             tree = expressions.parse(text, source=self.source, key=where, names=names, coordinates=coordinates,
@@ -448,8 +476,7 @@ def declare(file: ModelFile, names: set[str], new: list[str] | dict, where: str)
     out = []
     for name in new:
         name = file.ident(name, f"{where}.{name}")
-        if name in names:
-            raise file.fail(f"{where}.{name}", f"{name!r} is already declared")
+        file.new_name(name, f"{where}.{name}", names)
         names.add(name)
         out.append(name)
     return out
@@ -485,9 +512,7 @@ def read_mechanics(path: Path) -> MechanicsSpec:
     contact = {}
     for qname, value in file.table("contact").items():
         where = f"contact.{qname}"
-        file.ident(qname, where)
-        if qname in names:
-            raise file.fail(where, f"{qname!r} is already declared")
+        file.new_name(qname, where, names)
         text, unit, description = file.expression_entry(value, where)
         tree = expressions.parse(text, source=file.source, key=where, names=contact_names, coordinates=coordinates)
         contact[qname] = Quantity(qname, tree, text, unit, description)
@@ -498,28 +523,19 @@ def read_mechanics(path: Path) -> MechanicsSpec:
 
     coords = []
     for cname, entry in coord_table.items():
-        where = f"coordinates.{cname}"
-        if not isinstance(entry, dict):
-            raise file.fail(where, "expected a table {mass = ..., force = ...}")
-        file.unknown_keys(entry, {"mass", "force", "unit", "description"}, where)
-        mass = expressions.parse(file.text(entry, "mass", where), source=file.source, key=f"{where}.mass",
-                                 names=set(parameters) | set(definitions))
-        force = expressions.parse(file.text(entry, "force", where), source=file.source, key=f"{where}.force",
-                                  names=names, coordinates=coordinates)
-        coords.append(Coordinate(cname, mass, force, file.text(entry, "unit", where, False),
-                                 file.text(entry, "description", where, False)))
+        trees, unit, description = file.expression_record(
+            entry, f"coordinates.{cname}", {"mass": {"names": set(parameters) | set(definitions)},
+                                            "force": {"names": names, "coordinates": coordinates}},
+            "{mass = ..., force = ...}")
+        coords.append(Coordinate(cname, trees["mass"], trees["force"], unit, description))
     algebraic = []
     for aname, entry in algebraic_table.items():
-        where = f"algebraic.{aname}"
-        if not isinstance(entry, dict):
-            raise file.fail(where, "expected a table {residual = ...}")
-        file.unknown_keys(entry, {"residual", "unit", "description"}, where)
-        residual = expressions.parse(file.text(entry, "residual", where), source=file.source,
-                                     key=f"{where}.residual", names=names, coordinates=coordinates)
-        if aname not in expressions.names_in(residual):
-            raise file.fail(f"{where}.residual", f"the residual must contain {aname!r}")
-        algebraic.append(Algebraic(aname, residual, file.text(entry, "unit", where, False),
-                                   file.text(entry, "description", where, False)))
+        trees, unit, description = file.expression_record(
+            entry, f"algebraic.{aname}", {"residual": {"names": names, "coordinates": coordinates}},
+            "{residual = ...}")
+        if aname not in expressions.names_in(trees["residual"]):
+            raise file.fail(f"algebraic.{aname}.residual", f"the residual must contain {aname!r}")
+        algebraic.append(Algebraic(aname, trees["residual"], unit, description))
     validity = file.conditions(names - set(algebraic_table) - {coefficient}, coordinates)
     operating_point = _operating_point(file, contact)
     return MechanicsSpec(name, file.text(head, "title", "mechanics", False, name), path, parameters, definitions,
@@ -572,14 +588,9 @@ def read_law(path: Path) -> LawSpec:
     definitions = file.definitions("definitions", names, set())
     states = []
     for sname, entry in state_table.items():
-        where = f"states.{sname}"
-        if not isinstance(entry, dict):
-            raise file.fail(where, "expected a table {rate = ...}")
-        file.unknown_keys(entry, {"rate", "unit", "description"}, where)
-        rate = expressions.parse(file.text(entry, "rate", where), source=file.source, key=f"{where}.rate",
-                                 names=names)
-        states.append(State(sname, rate, file.text(entry, "unit", where, False),
-                            file.text(entry, "description", where, False)))
+        trees, unit, description = file.expression_record(entry, f"states.{sname}", {"rate": {"names": names}},
+                                                          "{rate = ...}")
+        states.append(State(sname, trees["rate"], unit, description))
     coefficient_text = file.text(head, "coefficient", "law")
     coefficient = expressions.parse(coefficient_text, source=file.source, key="law.coefficient", names=names)
     measured = {}
@@ -639,12 +650,8 @@ def _fit(file: ModelFile, law: LawSpec) -> FitSpec:
     both = sorted(set(fixed) & set(shared))
     if both:
         raise file.fail("fit.shared", f"parameter {both[0]!r} is also in fit.fixed")
-    bounds_table = file.table("fit.bounds")
     bounds = {}
-    for pname, value in bounds_table.items():
-        where = f"fit.bounds.{pname}"
-        if pname not in law.parameters:
-            raise file.fail(where, f"unknown parameter {pname!r} (parameters: {', '.join(params)})")
+    for pname, value, where in file.parameter_entries("fit.bounds", params):
         lo, hi = file.interval(value, where)
         if not lo <= law.parameters[pname].default <= hi:
             raise file.fail(where, f"the default {law.parameters[pname].default:g} lies outside [{lo:g}, {hi:g}]")
@@ -722,10 +729,7 @@ def composed_parameters(composed: ComposedFile, mechanics: dict[str, Parameter],
     parameters = dict(mechanics)
     parameters.update(law)
     overrides = {}
-    for pname, value in file.table("defaults").items():
-        where = f"defaults.{pname}"
-        if pname not in parameters:
-            raise file.fail(where, f"unknown parameter {pname!r} (parameters: {', '.join(parameters)})")
+    for pname, value, where in file.parameter_entries("defaults", parameters):
         overrides[pname] = file.number(value, where)
         old = parameters[pname]
         parameters[pname] = Parameter(old.name, overrides[pname], old.unit, old.description, file.source)
