@@ -143,21 +143,18 @@ def matrices(n_disc: int = 100, n_pad: int = 10):
         K[i, j] -= k
         K[j, i] -= k
 
-    def ground(i, k):
-        K[i, i] += k
+    def chain(u, w, links, grounds):
+        """A body of nodes in a row: springs N/m between neighbours (in-plane u, normal w)
+        and springs N/m from every node to the ground."""
+        for a in range(len(u) - 1):
+            spring(u[a], u[a + 1], links[0])
+            spring(w[a], w[a + 1], links[1])
+        for a in range(len(u)):
+            K[u[a], u[a]] += grounds[0]
+            K[w[a], w[a]] += grounds[1]
 
-    for a in range(n_disc - 1):
-        spring(u_d[a], u_d[a + 1], 4e6)
-        spring(w_d[a], w_d[a + 1], 1e6)
-    for a in range(n_disc):
-        ground(u_d[a], 1e5)
-        ground(w_d[a], 2e5)
-    for a in range(n_pad - 1):
-        spring(u_p[a], u_p[a + 1], 3e6)
-        spring(w_p[a], w_p[a + 1], 1e6)
-    for a in range(n_pad):
-        ground(u_p[a], 5e5)
-        ground(w_p[a], 2e6)
+    chain(u_d, w_d, links=(4e6, 1e6), grounds=(1e5, 2e5))   # disc strip
+    chain(u_p, w_p, links=(3e6, 1e6), grounds=(5e5, 2e6))   # pad
     k_contact = 1e6
     normal = np.zeros(n)
     for a, c in enumerate(contact):
