@@ -246,7 +246,7 @@ class _Builder:
 
     def add(self, terms, node):
         """``terms``: list of (sign, tree) with sign +1 or -1."""
-        total, exact, out, numeric = Fraction(0), True, [], 0.0
+        total, exact, out = Fraction(0), True, []
         for sign, term in terms:
             number = _number_of(term)
             if number is not None:
@@ -254,19 +254,7 @@ class _Builder:
                 exact &= number.exact
                 continue
             out.append(term if sign > 0 else self.neg(term, node))
-        folded = _checked(total, exact, node)
-        if not out:
-            return folded.tree()
-        if total != 0:
-            out.insert(0, folded.tree())
-        if len(out) == 1:
-            return out[0]
-        tree = ("add", tuple(out))
-        values = [_float_value(term, self.values) for term in out]
-        if all(v is not None for v in values):
-            numeric = math.fsum(values)
-            return self._numeric(tree, numeric, node)
-        return tree
+        return self._join("add", _checked(total, exact, node), total == 0, out, math.fsum, node)
 
     def mul(self, factors, node):
         """``factors``: list of (power, tree) with power +1 (factor) or -1 (divisor)."""
@@ -291,17 +279,22 @@ class _Builder:
                 out.append(self._numeric(inverse, 1.0 / value, node) if value is not None else inverse)
             else:
                 out.append(factor)
-        folded = _Number(product, exact)
-        if not out:
+        return self._join("mul", _Number(product, exact), product == 1, out, math.prod, node)
+
+    def _join(self, kind: str, folded: _Number, neutral: bool, parts: list, combine, node):
+        """The n-ary node ``(kind, parts)`` of a sum or product: the folded constant leads
+        unless it is ``neutral`` (0 of a sum, 1 of a product), a lone part stands for itself,
+        and an all-numeric node is checked and remembered with the value ``combine(floats)``."""
+        if not parts:
             return folded.tree()
-        if product != 1:
-            out.insert(0, folded.tree())
-        if len(out) == 1:
-            return out[0]
-        tree = ("mul", tuple(out))
-        values = [_float_value(factor, self.values) for factor in out]
+        if not neutral:
+            parts.insert(0, folded.tree())
+        if len(parts) == 1:
+            return parts[0]
+        tree = (kind, tuple(parts))
+        values = [_float_value(part, self.values) for part in parts]
         if all(v is not None for v in values):
-            return self._numeric(tree, math.prod(values), node)
+            return self._numeric(tree, combine(values), node)
         return tree
 
     def pow(self, base, exponent, node):
