@@ -98,15 +98,28 @@ def law_procedure(model: str, kind: str, n_apps: int = 8, seed: int = 0, duratio
     return apps, truth
 
 
-def write_procedure(apps, path) -> None:
-    """Write applications as a Parquet measurement file (the documented columns)."""
+def write_columns(path, columns):
+    """Write ``columns`` (name -> 1-D array, all one length) as a measurement file: CSV for
+    a ``.csv`` path, else Parquet. Returns ``path``."""
     import pyarrow as pa
+    import pyarrow.csv as pcsv
     import pyarrow.parquet as pq
 
+    table = pa.table(columns)
+    if path.suffix == ".csv":
+        pcsv.write_csv(table, path)
+    else:
+        pq.write_table(table, path)
+    return path
+
+
+def write_procedure(apps, path) -> None:
+    """Write applications as a measurement file (the documented columns; CSV for a ``.csv``
+    path, else Parquet)."""
     data = {c: np.concatenate([np.asarray(getattr(a, c) if c != "application" else np.full(a.time.size, a.id),
                                           dtype=np.float64 if c != "application" else np.int64) for a in apps])
             for c in COLUMNS}
-    pq.write_table(pa.table(data), path)
+    write_columns(path, data)
 
 
 def relative_errors(fits, truth, names) -> np.ndarray:

@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.csv as pcsv
-import pyarrow.parquet as pq
 import pytest
 
+from lawdata import write_columns
 from modelgen.cli import main
 from modelgen.data import open_procedure
 
@@ -26,15 +24,6 @@ def table(n_apps=3, n=N, **overrides):
     }
     cols.update(overrides)
     return cols
-
-
-def write(path, cols):
-    t = pa.table(cols)
-    if path.suffix == ".csv":
-        pcsv.write_csv(t, path)
-    else:
-        pq.write_table(t, path)
-    return path
 
 
 def run_info(path, capsys, *extra):
@@ -56,17 +45,17 @@ def assert_error(path, capsys, *needles, extra=()):
 def test_missing_column(tmp_path, capsys, suffix):
     cols = table()
     del cols["temperature"]
-    path = write(tmp_path / f"m{suffix}", cols)
+    path = write_columns(tmp_path / f"m{suffix}", cols)
     assert_error(path, capsys, "missing column 'temperature'")
 
 
 def test_missing_mapped_column(tmp_path, capsys):
-    path = write(tmp_path / "m.csv", table())
+    path = write_columns(tmp_path / "m.csv", table())
     assert_error(path, capsys, "missing column 'COF' (mapped to mu)", extra=("--columns", "mu=COF"))
 
 
 def test_bad_column_mapping(tmp_path, capsys):
-    path = write(tmp_path / "m.csv", table())
+    path = write_columns(tmp_path / "m.csv", table())
     code, err = run_info(path, capsys, "--columns", "friction=COF")
     assert code == 2 and "unknown name 'friction'" in err
 
@@ -74,14 +63,14 @@ def test_bad_column_mapping(tmp_path, capsys):
 def test_text_in_numeric_column_csv(tmp_path, capsys):
     mu = table()["mu"].astype(object)
     mu[417] = "0.4o"
-    path = write(tmp_path / "t.csv", table(mu=[str(v) for v in mu]))
+    path = write_columns(tmp_path / "t.csv", table(mu=[str(v) for v in mu]))
     assert_error(path, capsys, "column 'mu' is not numeric", "row 418", "'0.4o'")
 
 
 def test_text_in_numeric_column_parquet(tmp_path, capsys):
     temp = [f"{v:.3f}" for v in table()["temperature"]]
     temp[5] = "hot"
-    path = write(tmp_path / "t.parquet", table(temperature=temp))
+    path = write_columns(tmp_path / "t.parquet", table(temperature=temp))
     assert_error(path, capsys, "column 'temperature' is not numeric", "row 6", "'hot'")
 
 
@@ -97,7 +86,7 @@ def test_header_only(tmp_path, capsys):
     path.write_text("time,application,mu,temperature,normal_force,velocity\n")
     assert_error(path, capsys, "no data rows")
     empty = {k: np.zeros(0) for k in table()}
-    assert_error(write(tmp_path / "h.parquet", empty), capsys, "no data rows")
+    assert_error(write_columns(tmp_path / "h.parquet", empty), capsys, "no data rows")
 
 
 def test_unknown_file_type(tmp_path, capsys):
@@ -122,16 +111,16 @@ def test_unreadable(tmp_path, capsys):
 def test_bad_application_ids(tmp_path, capsys, value, needle):
     ids = table()["application"].astype(float)
     ids[300] = value
-    assert_error(write(tmp_path / "ids.parquet", table(application=ids)), capsys, needle)
+    assert_error(write_columns(tmp_path / "ids.parquet", table(application=ids)), capsys, needle)
 
 
 def test_split_application_is_refused(tmp_path, capsys):
     ids = table()["application"].copy()
     ids[700:750] = 2  # rows of application 2 reappear inside application 3
-    assert_error(write(tmp_path / "split.csv", table(application=ids)), capsys,
+    assert_error(write_columns(tmp_path / "split.csv", table(application=ids)), capsys,
                  "rows of application 2 are not contiguous", "row 701")
     ids = np.repeat([2, 1, 3], N)
-    assert_error(write(tmp_path / "order.csv", table(application=ids)), capsys,
+    assert_error(write_columns(tmp_path / "order.csv", table(application=ids)), capsys,
                  "applications out of order", "row 301")
 
 
@@ -149,7 +138,7 @@ def test_nan_run(tmp_path):
     mu = table()["mu"].copy()
     mu[350:362] = np.nan          # 0.12 s: bridged
     mu[700:760] = np.nan          # 0.6 s > 0.5 s: fails
-    got, proc = reasons(write(tmp_path / "nan.csv", table(mu=mu)))
+    got, proc = reasons(write_columns(tmp_path / "nan.csv", table(mu=mu)))
     assert got[1] == ("ok", "") and got[2] == ("ok", "")
     record = proc.index[1].decisions()
     assert (record["n_bridged"], record["n_nonfinite"], record["n_analysed"]) == (12, 12, 300)
@@ -169,7 +158,7 @@ def test_inf_in_parquet(tmp_path):
     force = table()["normal_force"].copy()
     force[10] = np.inf
     force[400:460] = -np.inf
-    got, proc = reasons(write(tmp_path / "inf.parquet", table(normal_force=force)))
+    got, proc = reasons(write_columns(tmp_path / "inf.parquet", table(normal_force=force)))
     assert got[1] == ("ok", "") and proc.index[0].decisions()["n_bridged"] == 1
     app = next(proc.applications())
     assert np.isnan(app.normal_force[10]) and app.missing.sum() == 1
@@ -179,7 +168,7 @@ def test_inf_in_parquet(tmp_path):
 def test_time_backwards(tmp_path):
     time = table()["time"].copy()
     time[650] = time[648]
-    got, _ = reasons(write(tmp_path / "back.csv", table(time=time)))
+    got, _ = reasons(write_columns(tmp_path / "back.csv", table(time=time)))
     status, reason = got[3]
     assert status == "failed"
     assert "time runs backwards at row 651" in reason
@@ -189,7 +178,7 @@ def test_time_backwards(tmp_path):
 def test_gap(tmp_path):
     time = table()["time"].copy()
     time[150:] += 2.0
-    got, _ = reasons(write(tmp_path / "gap.parquet", table(time=time)))
+    got, _ = reasons(write_columns(tmp_path / "gap.parquet", table(time=time)))
     status, reason = got[1]
     assert status == "failed" and "gap of 2.01 s (sampling step 0.01 s) before row 151" in reason
     # a jump between applications is no gap: application 2 and 3 are fine
@@ -199,7 +188,7 @@ def test_gap(tmp_path):
 def test_non_uniform_sampling(tmp_path):
     time = table()["time"].copy()
     time[400] += 0.003
-    got, _ = reasons(write(tmp_path / "jit.csv", table(time=time)))
+    got, _ = reasons(write_columns(tmp_path / "jit.csv", table(time=time)))
     assert got[2][0] == "failed"
     assert "sampling not uniform: sample times off the uniform grid by 0.00299 s (0.3 steps) at row 401" in got[2][1]
 
@@ -207,14 +196,14 @@ def test_non_uniform_sampling(tmp_path):
 def test_rounded_time_stamps_are_uniform(tmp_path):
     """300 Hz stamped to the millisecond: steps of 3 and 4 ms, still one uniform grid."""
     time = np.round(np.arange(3 * N) / 300.0 + 1000.0, 3)
-    got, proc = reasons(write(tmp_path / "ms.csv", table(time=time)))
+    got, proc = reasons(write_columns(tmp_path / "ms.csv", table(time=time)))
     assert all(v == ("ok", "") for v in got.values())
     assert proc.index[0].rate_hz == pytest.approx(300.0, rel=1e-3)
 
 
 def test_too_short(tmp_path):
     ids = np.r_[np.ones(400), np.full(50, 2), np.full(450, 3)]
-    got, proc = reasons(write(tmp_path / "short.csv", table(application=ids)))
+    got, proc = reasons(write_columns(tmp_path / "short.csv", table(application=ids)))
     assert got[2] == ("failed", "too short: 50 sample(s), need at least 100")
     assert proc.index[1].n_samples == 50 and proc.index[1].rate_hz == pytest.approx(100.0)
 
@@ -226,7 +215,7 @@ def test_impossible_values_flagged(tmp_path):
     mu = table()["mu"].copy()
     mu[320:325] = 2.4
     mu[700] = -0.1               # isolated: bridged and counted
-    got, proc = reasons(write(tmp_path / "phys.parquet", table(normal_force=force, mu=mu)))
+    got, proc = reasons(write_columns(tmp_path / "phys.parquet", table(normal_force=force, mu=mu)))
     assert got[1] == ("failed", "negative normal force: -5 at row 21 (t=0.2 s) (10 consecutive sample(s), "
                                 "more than 3; 10 sample(s) in total)")
     assert got[2][0] == "failed" and "mu outside [0, 2]: 2.4 at row 321" in got[2][1]
@@ -238,7 +227,7 @@ def test_info_cli_lists_problems(tmp_path, capsys):
     mu = table()["mu"].copy()
     mu[5] = np.nan
     mu[100:200] = np.nan
-    path = write(tmp_path / "p.csv", table(mu=mu))
+    path = write_columns(tmp_path / "p.csv", table(mu=mu))
     assert main(["data", "info", str(path)]) == 0
     out = capsys.readouterr().out
     assert "applications  3 (2 ok, 1 failed)" in out

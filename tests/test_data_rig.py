@@ -10,11 +10,10 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.csv as pcsv
 import pyarrow.parquet as pq
 import pytest
 
+from lawdata import write_columns
 from modelgen.cli import main
 from modelgen.data import open_procedure
 from modelgen.errors import DataFileError, UserError
@@ -49,15 +48,6 @@ def procedure(n_apps=3, **kw):
     return {c: np.concatenate([a[c] for a in apps]) for c in apps[0]}
 
 
-def write(path, cols):
-    table = pa.table(cols)
-    if path.suffix == ".csv":
-        pcsv.write_csv(table, path)
-    else:
-        pq.write_table(table, path)
-    return path
-
-
 def first_loaded(force, threshold, hold=5):
     above = force > threshold
     for i in range(force.size - hold):
@@ -70,7 +60,7 @@ def first_loaded(force, threshold, hold=5):
 
 def test_unloaded_lead_in_and_lead_out_are_trimmed_not_rejected(tmp_path):
     cols = procedure()
-    proc = open_procedure(write(tmp_path / "rig.parquet", cols))
+    proc = open_procedure(write_columns(tmp_path / "rig.parquet", cols))
     assert proc.n_ok == 3
     n = LEAD_IN + RAMP + HOLD + LEAD_OUT
     for i, (summary, app) in enumerate(zip(proc.index, proc.applications())):
@@ -94,18 +84,18 @@ def test_unloaded_lead_in_and_lead_out_are_trimmed_not_rejected(tmp_path):
 def test_a_spike_in_the_lead_in_does_not_open_the_phase(tmp_path):
     cols = application(1)
     cols["normal_force"][20:22] = 150.0          # two samples above the threshold, then noise again
-    proc = open_procedure(write(tmp_path / "spike.csv", cols))
+    proc = open_procedure(write_columns(tmp_path / "spike.csv", cols))
     rec = proc.index[0].decisions()
     assert proc.n_ok == 1 and rec["trimmed_before"] > LEAD_IN
     # held for 5 samples it does open it (and the noise after it then fails the application)
     cols["normal_force"][20:25] = 150.0
-    proc = open_procedure(write(tmp_path / "spike5.csv", cols))
+    proc = open_procedure(write_columns(tmp_path / "spike5.csv", cols))
     assert proc.index[0].decisions()["trimmed_before"] == 20
     assert proc.index[0].status == "failed" and "negative normal force" in proc.index[0].reason
 
 
 def test_contact_threshold_is_configurable(tmp_path, capsys):
-    path = write(tmp_path / "rig.parquet", procedure(n_apps=1))
+    path = write_columns(tmp_path / "rig.parquet", procedure(n_apps=1))
     low = open_procedure(path).index[0].decisions()
     high = open_procedure(path, contact=0.5).index[0].decisions()
     # half the plateau is reached half-way up the raised-cosine ramp
@@ -129,7 +119,7 @@ def test_no_loaded_phase_is_a_recorded_reason(tmp_path):
     n = LEAD_IN + RAMP + HOLD + LEAD_OUT
     cols["normal_force"][:n] = OFFSET + np.random.default_rng(1).uniform(-0.5, 0.5, n)   # never loaded
     cols["normal_force"][n:2 * n] = -cols["normal_force"][n:2 * n]                       # sign flipped
-    proc = open_procedure(write(tmp_path / "none.parquet", cols))
+    proc = open_procedure(write_columns(tmp_path / "none.parquet", cols))
     got = [(a.status, a.reason) for a in proc.index]
     assert got[0][0] == "failed" and got[0][1].startswith("no loaded phase") or "negative normal force" in got[0][1]
     assert got[1] == ("failed", got[1][1]) and "sign of the force channel" in got[1][1]
@@ -139,7 +129,7 @@ def test_no_loaded_phase_is_a_recorded_reason(tmp_path):
 # --- offsets --------------------------------------------------------------------------
 
 def test_force_offset_is_estimated_reported_and_applied_only_when_asked(tmp_path, capsys):
-    path = write(tmp_path / "rig.parquet", procedure())
+    path = write_columns(tmp_path / "rig.parquet", procedure())
     raw = [a.normal_force for a in open_procedure(path).applications()]
     noise = [np.median(f[f < 0.5]) for f in np.split(procedure()["normal_force"], 3)]   # the offset + noise samples
     for policy, expect in (("none", 0.0), ("auto", None), (2.5, 2.5), ("-1.5", -1.5)):
@@ -160,7 +150,7 @@ def test_force_offset_is_estimated_reported_and_applied_only_when_asked(tmp_path
     n = LEAD_IN + RAMP + HOLD + LEAD_OUT
     loaded = {k: v[LEAD_IN + RAMP:LEAD_IN + RAMP + HOLD] for k, v in application(1).items()}
     assert n > HOLD
-    proc = open_procedure(write(tmp_path / "loaded.csv", loaded), force_offset="auto")
+    proc = open_procedure(write_columns(tmp_path / "loaded.csv", loaded), force_offset="auto")
     rec = proc.index[0].decisions()
     assert np.isnan(rec["force_offset_n"]) and rec["force_offset_applied_n"] == 0.0
     assert "not estimated" in rec["reader_notes"] and "nothing subtracted" in rec["reader_notes"]
@@ -181,7 +171,7 @@ def test_dropouts_spikes_and_excursions_are_missing_samples_and_counted(tmp_path
     cols["velocity"][base + 200] = 0.0
     cols["normal_force"][base + 250] = -3.0                 # one non-physical sample: an excursion
     cols["mu"][base + 300:base + 302] = -0.2                # two: still an excursion
-    proc = open_procedure(write(tmp_path / "holes.parquet", cols))
+    proc = open_procedure(write_columns(tmp_path / "holes.parquet", cols))
     summary, app = proc.index[0], next(proc.applications())
     rec = summary.decisions()
     assert summary.status == "ok", summary.reason
@@ -205,7 +195,7 @@ def test_steps_ramps_and_quantised_signals_are_not_spikes(tmp_path):
     cols["velocity"] = np.round(np.linspace(5.0, 2.0, n), 1)                   # stop braking, 0.1 m/s steps
     cols["temperature"] = np.round(cols["temperature"], 1)
     cols["mu"][loaded] = 0.4 + 0.01 * np.sin(np.arange(HOLD) / 10.0)           # smooth, noise-free
-    proc = open_procedure(write(tmp_path / "steps.csv", cols))
+    proc = open_procedure(write_columns(tmp_path / "steps.csv", cols))
     rec = proc.index[0].decisions()
     assert proc.index[0].status == "ok" and rec["n_spikes"] == 0 and rec["n_bridged"] == 0
 
@@ -216,7 +206,7 @@ def test_sustained_non_physical_values_and_long_gaps_fail_with_row_and_time(tmp_
     k = LEAD_IN + RAMP + 100
     cols["mu"][k:k + 4] = 2.5                         # 4 > 3 samples: fails
     cols["temperature"][n + k:n + k + 51] = np.nan    # 0.51 s > 0.5 s: fails
-    proc = open_procedure(write(tmp_path / "bad.parquet", cols))
+    proc = open_procedure(write_columns(tmp_path / "bad.parquet", cols))
     a, b, c = proc.index
     assert a.status == "failed" and a.reason.startswith(
         f"mu outside [0, 2]: 2.5 at row {k + 1} (t=12.8 s) (4 consecutive sample(s), more than 3")
@@ -233,7 +223,7 @@ def test_missing_rows_are_inserted_on_the_grid_and_bridged(tmp_path):
     cols = application(1)
     k = LEAD_IN + RAMP + 100
     short = {c: np.delete(v, np.r_[k:k + 3]) for c, v in cols.items()}   # three rows lost by the logger
-    proc = open_procedure(write(tmp_path / "rows.csv", short))
+    proc = open_procedure(write_columns(tmp_path / "rows.csv", short))
     rec, app = proc.index[0].decisions(), next(proc.applications())
     assert proc.index[0].status == "ok"
     assert rec["n_rows_inserted"] == 3 and rec["n_bridged"] == 3 and rec["n_rows"] == cols["time"].size - 3
@@ -243,7 +233,7 @@ def test_missing_rows_are_inserted_on_the_grid_and_bridged(tmp_path):
     np.testing.assert_array_equal(app.mu[j + 3:j + 10], cols["mu"][k + 3:k + 10])
     # a gap of 0.6 s is longer than the bridged maximum
     long = {c: np.delete(v, np.r_[k:k + 60]) for c, v in cols.items()}
-    proc = open_procedure(write(tmp_path / "gap.csv", long))
+    proc = open_procedure(write_columns(tmp_path / "gap.csv", long))
     assert proc.index[0].status == "failed"
     assert proc.index[0].reason.startswith(f"gap of 0.61 s (sampling step 0.01 s) before row {k + 1} (t=3.4 s)")
 
@@ -253,7 +243,7 @@ def test_missing_time_stamps_come_from_the_grid(tmp_path):
     k = LEAD_IN + RAMP + 10
     time = cols["time"].copy()
     cols["time"][[k, k + 1, k + 7]] = np.nan
-    proc = open_procedure(write(tmp_path / "stamps.parquet", cols))
+    proc = open_procedure(write_columns(tmp_path / "stamps.parquet", cols))
     rec, app = proc.index[0].decisions(), next(proc.applications())
     assert proc.index[0].status == "ok" and rec["n_time_filled"] == 3 and rec["n_bridged"] == 0
     start = rec["trimmed_before"]
@@ -296,7 +286,7 @@ def clean_and_rig(tmp_path_factory):
             "temperature": np.r_[np.full(nb, c["temperature"][0]), c["temperature"], np.full(na, c["temperature"][-1])],
             "normal_force": np.r_[fb, c["normal_force"], fa],
             "velocity": np.r_[np.zeros(nb), c["velocity"], np.zeros(na)]})
-    rig = write(folder / "rig.csv", {k: np.concatenate([p[k] for p in parts]) for k in parts[0]})
+    rig = write_columns(folder / "rig.csv", {k: np.concatenate([p[k] for p in parts]) for k in parts[0]})
     return clean, rig
 
 
@@ -345,7 +335,7 @@ def unusable(tmp_path):
     for a in range(3):
         cols["mu"][a * n + k:a * n + k + 80] = np.nan
     cols["normal_force"][3 * n + k:3 * n + k + 20] = -5.0
-    return write(tmp_path / "unusable.parquet", cols)
+    return write_columns(tmp_path / "unusable.parquet", cols)
 
 
 EXPECTED = ("no usable application out of 4 (reasons: missing samples ×3; negative normal force ×1)")
@@ -390,7 +380,7 @@ def test_fit_failing_every_application_writes_the_table_then_stops(tmp_path, cap
 
     from modelgen.identify import fit as fit_module
 
-    path = write(tmp_path / "ok.parquet", procedure(n_apps=2))
+    path = write_columns(tmp_path / "ok.parquet", procedure(n_apps=2))
     real = fit_module.estimate
 
     def failing(app, law, options=None, signals=None):
