@@ -12,6 +12,7 @@ import modelgen
 from modelgen import paths
 from modelgen.cli import main
 from modelgen.errors import ModelFileError
+from tiny_models import model_file_error, patch
 
 DATA = Path(__file__).parent / "data" / "fe_hoffmann"
 
@@ -28,10 +29,7 @@ def files(tmp_path):
                                                    (paths.models_dir() / f"{law}.toml").as_posix()))
 
     def edit(old, new, law="coulomb"):
-        path = tmp_path / "hoffmann_matrices.toml"
-        text = path.read_text()
-        assert old in text, old
-        path.write_text(text.replace(old, new, 1))
+        patch(tmp_path, "hoffmann_matrices.toml", old, new)
         return tmp_path / f"hoffmann_matrix_{law}.toml"
 
     edit.dir = tmp_path
@@ -39,10 +37,8 @@ def files(tmp_path):
 
 
 def error_of(path) -> str:
-    with pytest.raises(ModelFileError) as info:
-        modelgen.load_model(path)
-    message = str(info.value)
-    assert "\n" not in message and "hoffmann_matrices.toml: key '" in message
+    message = model_file_error(path)
+    assert "hoffmann_matrices.toml: key '" in message
     return message
 
 

@@ -9,6 +9,7 @@ import modelgen
 from modelgen import paths
 from modelgen.errors import ModelFileError, UserError
 from modelgen.symbolic.expressions import parse
+from tiny_models import model_file_error, patch
 
 
 @pytest.fixture
@@ -18,29 +19,18 @@ def files(tmp_path):
         shutil.copy(paths.models_dir() / name, tmp_path / name)
 
     def edit(name, old, new):
-        path = tmp_path / name
-        text = path.read_text()
-        assert old in text, old
-        path.write_text(text.replace(old, new, 1))
+        patch(tmp_path, name, old, new)
         return tmp_path / "hoffmann_ostermeyer.toml"
 
     edit.dir = tmp_path
     return edit
 
 
-def load_error(path) -> str:
-    with pytest.raises(ModelFileError) as info:
-        modelgen.load_model(path)
-    message = str(info.value)
-    assert "\n" not in message
-    return message
-
-
 def test_import_in_an_expression_is_refused_and_nothing_runs(files, tmp_path):
     sentinel = tmp_path / "sentinel"
     code = f"__import__('os').system('touch {sentinel}')"
     model = files("hoffmann.toml", 'force = "-(c2*dot(x2) + K21*x1 + K22*x2) - m*g"', f'force = "{code}"')
-    message = load_error(model)
+    message = model_file_error(model)
     assert "hoffmann.toml" in message and "coordinates.x2.force" in message
     assert "__import__('os').system" in message
     assert not sentinel.exists()
@@ -68,7 +58,7 @@ def test_import_in_an_expression_is_refused_and_nothing_runs(files, tmp_path):
 )
 def test_refused_syntax_names_key_and_token(files, expression, token):
     model = files("hoffmann.toml", 'K11 = { expression = "k1 + k/2"', f'K11 = {{ expression = "{expression}"')
-    message = load_error(model)
+    message = model_file_error(model)
     assert "definitions.K11" in message and "hoffmann.toml" in message
     assert token in message
 
@@ -81,32 +71,32 @@ def test_allowed_functions_parse():
 
 def test_malformed_toml_is_one_line(files):
     model = files("ostermeyer.toml", "[states.mu]", "[states.mu")
-    message = load_error(model)
+    message = model_file_error(model)
     assert "ostermeyer.toml" in message and "malformed TOML" in message
 
 
 def test_unknown_name(files):
     model = files("ostermeyer.toml", '"-alpha*((beta + abs(r))*mu - gamma*T_p)"',
                   '"-alpha*((beta + abs(r))*mu - gama*T_p)"')
-    message = load_error(model)
+    message = model_file_error(model)
     assert "ostermeyer.toml" in message and "states.mu.rate" in message and "unknown name 'gama'" in message
 
 
 def test_definition_used_before_its_declaration(files):
     model = files("hoffmann.toml", 'K11 = { expression = "k1 + k/2"', 'K11 = { expression = "k1 + K22 - k2"')
-    message = load_error(model)
+    message = model_file_error(model)
     assert "definitions.K11" in message and "'K22' is used before its declaration" in message
 
 
 def test_state_of_the_law_in_mechanics_is_unknown(files):
     model = files("hoffmann.toml", 'force = "-(c1*dot(x1) + K11*x1 + K12*x2) - F_r"',
                   'force = "-(c1*dot(x1) + K11*x1 + K12*x2) - F_r*T_p"')
-    assert "unknown name 'T_p'" in load_error(model)
+    assert "unknown name 'T_p'" in model_file_error(model)
 
 
 def test_law_needs_a_contact_quantity_the_mechanics_does_not_provide(files):
     model = files("ostermeyer.toml", 'inputs = ["F_n", "v_r"]', 'inputs = ["F_n", "v_r", "p_contact"]')
-    message = load_error(model)
+    message = model_file_error(model)
     assert "ostermeyer.toml" in message and "law.inputs" in message and "'p_contact'" in message
     assert "provides: F_n, v_r" in message
 
@@ -114,7 +104,7 @@ def test_law_needs_a_contact_quantity_the_mechanics_does_not_provide(files):
 def test_unknown_default_override(files):
     path = files("hoffmann_ostermeyer.toml", 'friction = "ostermeyer.toml"',
                  'friction = "ostermeyer.toml"\n\n[defaults]\nbeeta = 3.0')
-    message = load_error(path)
+    message = model_file_error(path)
     assert "defaults.beeta" in message and "unknown parameter 'beeta'" in message
 
 
@@ -128,15 +118,15 @@ def test_default_override_applies(files):
 
 def test_missing_default_and_missing_file(files):
     model = files("hoffmann.toml", 'k1 = { default = 17.5, unit', 'k1 = { unit')
-    assert "parameters.k1.default" in load_error(model)
+    assert "parameters.k1.default" in model_file_error(model)
     model = files("hoffmann_ostermeyer.toml", 'mechanics = "hoffmann.toml"', 'mechanics = "nowhere.toml"')
-    assert "model.mechanics" in load_error(model) and "nowhere.toml" in load_error(model)
+    assert "model.mechanics" in model_file_error(model) and "nowhere.toml" in model_file_error(model)
 
 
 def test_name_clash_between_law_and_mechanics(files):
     model = files("ostermeyer.toml", "T0 = { default",
                   "k1 = { default = 1.0, unit = \"\", description = \"\" }\nT0 = { default")
-    assert "clashes" in load_error(model)
+    assert "clashes" in model_file_error(model)
 
 
 def test_unknown_model_name_and_missing_path():
@@ -147,7 +137,7 @@ def test_unknown_model_name_and_missing_path():
 
 
 def test_mechanics_file_is_not_a_model(files):
-    message = load_error(files.dir / "hoffmann.toml")
+    message = model_file_error(files.dir / "hoffmann.toml")
     assert "mechanics file" in message
 
 
@@ -164,25 +154,25 @@ def test_cli_reports_one_line_and_exit_2(files, tmp_path):
 
 def test_law_definition_used_before_its_declaration(files):
     model = files("ostermeyer.toml", 'r = { expression = "F_n*v_r"', 'q = "2*r"\nr = { expression = "F_n*v_r"')
-    message = load_error(model)
+    message = model_file_error(model)
     assert "ostermeyer.toml" in message and "definitions.q" in message
     assert "'r' is used before its declaration" in message
 
 
 def test_coefficient_naming_an_undeclared_state(files):
     model = files("ostermeyer.toml", 'coefficient = "mu"', 'coefficient = "mu2"')
-    message = load_error(model)
+    message = model_file_error(model)
     assert "law.coefficient" in message and "unknown name 'mu2'" in message
 
 
 def test_measured_mapping_of_an_unknown_symbol(files):
     model = files("ostermeyer.toml", 'T_p = "temperature"', 'T_q = "temperature"')
-    assert "measured.T_q" in load_error(model)
+    assert "measured.T_q" in model_file_error(model)
 
 
 def test_duplicate_declaration(files):
     model = files("hoffmann.toml", 'K21 = { expression', 'k1 = "2"\nK21 = { expression')
-    message = load_error(model)
+    message = model_file_error(model)
     assert "definitions.k1" in message and "already declared" in message
 
 
@@ -197,8 +187,8 @@ def test_huge_constant_powers_are_refused_before_sympy_sees_them():
 def test_keyword_and_underscore_names_are_refused(files):
     model = files("ostermeyer.toml", "T0 = { default",
                   "_x = { default = 1.0, unit = \"\", description = \"\" }\nT0 = { default")
-    assert "'_x' is not a usable name" in load_error(model)
+    assert "'_x' is not a usable name" in model_file_error(model)
     files("ostermeyer.toml", "_x = ", "x_ = ")
     model = files("hoffmann.toml", "k1 = { default = 17.5",
                   "lambda = { default = 1.0, unit = \"\", description = \"\" }\nk1 = { default = 17.5")
-    assert "'lambda' is not a usable name" in load_error(model)
+    assert "'lambda' is not a usable name" in model_file_error(model)

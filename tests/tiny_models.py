@@ -12,6 +12,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
+import modelgen
+from modelgen.errors import ModelFileError
+
 BLOCK = """\
 [mechanics]
 name = "block"
@@ -102,3 +107,13 @@ def patch(folder: Path, file: str, old: str | None, new) -> None:
     text = path.read_text(encoding="utf-8")
     assert old in text, (file, old)
     path.write_text(text.replace(old, new, 1), encoding="utf-8")
+
+
+def model_file_error(path) -> str:
+    """The message of the :class:`ModelFileError` that loading the model file ``path``
+    raises, checked to be one line."""
+    with pytest.raises(ModelFileError) as info:
+        modelgen.load_model(path)
+    message = str(info.value)
+    assert "\n" not in message
+    return message
