@@ -300,13 +300,19 @@ def _blocks(file: ModelFile) -> tuple[tuple[Block, ...], int, float]:
     return blocks, total, sum(b.count * b.duration for b in blocks) / total
 
 
+def _require_head(file: ModelFile, head: str, other: str) -> None:
+    """A schedule or procedure file has its head table ``[head]``; the message names the file's
+    kind when it is the ``other`` one."""
+    if head not in file.doc:
+        kind = other if other in file.doc else "TOML"
+        raise file.fail(head, f"this is a {kind} file, not a {head} (expected a [{head}] table)")
+
+
 def read_schedule(path: Path) -> Schedule:
     """Read and check a schedule file (``[schedule]`` and ``[[block]]`` tables)."""
     path = Path(path)
     file = ModelFile(path, read_toml(path))
-    if "schedule" not in file.doc:
-        kind = "procedure" if "procedure" in file.doc else "TOML"
-        raise file.fail("schedule", f"this is a {kind} file, not a schedule (expected a [schedule] table)")
+    _require_head(file, "schedule", other="procedure")
     file.unknown_keys(file.doc, {"schedule", "block", *SETTINGS}, "")
     head = file.table("schedule", required=True)
     file.unknown_keys(head, {"name", "title", "description", "applications", "duration"}, "schedule")
@@ -509,9 +515,7 @@ def load_procedure(procedure=None, *, schedule=None, law=None, scatter: float | 
         return _from_law(Path(law).expanduser(), schedule, scatter)
     path = _resolve(DEFAULT_PROCEDURE if procedure is None else procedure, "procedure", None)
     file = ModelFile(path, read_toml(path))
-    if "procedure" not in file.doc:
-        kind = "schedule" if "schedule" in file.doc else "TOML"
-        raise file.fail("procedure", f"this is a {kind} file, not a procedure (expected a [procedure] table)")
+    _require_head(file, "procedure", other="schedule")
     file.unknown_keys(file.doc, {"procedure", "parameters", "initial", "inputs", "block", "extra_noise",
                                  *SETTINGS}, "")
     head = file.table("procedure", required=True)
