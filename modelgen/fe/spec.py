@@ -230,8 +230,7 @@ def _contact(file: ModelFile, scalars: set[str], names: set[str], matrices: dict
             rows[part] = (_affine(file, entry[part], f"{where}.{part}", scalars, matrices)
                           if part in entry else None)
         out[qname] = ContactQuantity(qname, value, value_text, rows["displacement"], rows["velocity"],
-                                     file.text(entry, "unit", where, False),
-                                     file.text(entry, "description", where, False))
+                                     *file.unit_and_description(entry, where))
     names |= set(out)
     return out
 

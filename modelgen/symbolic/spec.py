@@ -380,17 +380,21 @@ class ModelFile:
                 raise self.fail(where, f"unknown parameter {pname!r} (parameters: {', '.join(parameters)})")
             yield pname, value, where
 
-    def expression_record(self, entry, where: str, scopes: dict[str, dict], shape: str) -> tuple[dict, str, str]:
-        """A table ``{<key> = "expression", ..., unit = "...", description = "..."}`` (``shape``
-        shows it in the error): ``({key: tree}, unit, description)``. ``scopes``: expression key ->
-        the keywords of :func:`expressions.parse` (``names``, ``coordinates``), parsed in that order."""
+    def expression_record(self, entry, where: str, scopes: dict[str, dict], shape: str) -> dict[str, tuple]:
+        """The expressions of a table ``{<key> = "expression", ..., unit = "...", description =
+        "..."}`` (``shape`` shows it in the error) as ``{key: tree}``; ``scopes``: expression key
+        -> the keywords of :func:`expressions.parse` (``names``, ``coordinates``), parsed in that
+        order. Its unit and description: :meth:`unit_and_description`."""
         if not isinstance(entry, dict):
             raise self.fail(where, f"expected a table {shape}")
         self.unknown_keys(entry, {*scopes, "unit", "description"}, where)
-        trees = {key: expressions.parse(self.text(entry, key, where), source=self.source, key=f"{where}.{key}",
-                                        **scope)
-                 for key, scope in scopes.items()}
-        return trees, self.text(entry, "unit", where, False), self.text(entry, "description", where, False)
+        return {key: expressions.parse(self.text(entry, key, where), source=self.source, key=f"{where}.{key}",
+                                       **scope)
+                for key, scope in scopes.items()}
+
+    def unit_and_description(self, entry: dict, where: str) -> tuple[str, str]:
+        """The optional ``unit`` and ``description`` strings of a table ("" when absent)."""
+        return self.text(entry, "unit", where, False), self.text(entry, "description", where, False)
 
     def unknown_keys(self, table: dict, allowed: set[str], where: str) -> None:
         extra = sorted(set(table) - allowed)
@@ -449,8 +453,7 @@ class ModelFile:
             return value, "", ""
         if isinstance(value, dict):
             self.unknown_keys(value, {"expression", "unit", "description"}, where)
-            return (self.text(value, "expression", where), self.text(value, "unit", where, False),
-                    self.text(value, "description", where, False))
+            return (self.text(value, "expression", where), *self.unit_and_description(value, where))
         raise self.fail(where, f"expected an expression string or table, got {type(value).__name__}")
 
     def conditions(self, names: set[str], coordinates: set[str]) -> tuple[Condition, ...]:
@@ -523,19 +526,19 @@ def read_mechanics(path: Path) -> MechanicsSpec:
 
     coords = []
     for cname, entry in coord_table.items():
-        trees, unit, description = file.expression_record(
-            entry, f"coordinates.{cname}", {"mass": {"names": set(parameters) | set(definitions)},
-                                            "force": {"names": names, "coordinates": coordinates}},
-            "{mass = ..., force = ...}")
-        coords.append(Coordinate(cname, trees["mass"], trees["force"], unit, description))
+        where = f"coordinates.{cname}"
+        trees = file.expression_record(entry, where, {"mass": {"names": set(parameters) | set(definitions)},
+                                                      "force": {"names": names, "coordinates": coordinates}},
+                                       "{mass = ..., force = ...}")
+        coords.append(Coordinate(cname, trees["mass"], trees["force"], *file.unit_and_description(entry, where)))
     algebraic = []
     for aname, entry in algebraic_table.items():
-        trees, unit, description = file.expression_record(
-            entry, f"algebraic.{aname}", {"residual": {"names": names, "coordinates": coordinates}},
-            "{residual = ...}")
-        if aname not in expressions.names_in(trees["residual"]):
-            raise file.fail(f"algebraic.{aname}.residual", f"the residual must contain {aname!r}")
-        algebraic.append(Algebraic(aname, trees["residual"], unit, description))
+        where = f"algebraic.{aname}"
+        residual = file.expression_record(entry, where, {"residual": {"names": names, "coordinates": coordinates}},
+                                          "{residual = ...}")["residual"]
+        if aname not in expressions.names_in(residual):
+            raise file.fail(f"{where}.residual", f"the residual must contain {aname!r}")
+        algebraic.append(Algebraic(aname, residual, *file.unit_and_description(entry, where)))
     validity = file.conditions(names - set(algebraic_table) - {coefficient}, coordinates)
     operating_point = _operating_point(file, contact)
     return MechanicsSpec(name, file.text(head, "title", "mechanics", False, name), path, parameters, definitions,
@@ -588,9 +591,9 @@ def read_law(path: Path) -> LawSpec:
     definitions = file.definitions("definitions", names, set())
     states = []
     for sname, entry in state_table.items():
-        trees, unit, description = file.expression_record(entry, f"states.{sname}", {"rate": {"names": names}},
-                                                          "{rate = ...}")
-        states.append(State(sname, trees["rate"], unit, description))
+        where = f"states.{sname}"
+        rate = file.expression_record(entry, where, {"rate": {"names": names}}, "{rate = ...}")["rate"]
+        states.append(State(sname, rate, *file.unit_and_description(entry, where)))
     coefficient_text = file.text(head, "coefficient", "law")
     coefficient = expressions.parse(coefficient_text, source=file.source, key="law.coefficient", names=names)
     measured = {}
