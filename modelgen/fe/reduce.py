@@ -340,8 +340,9 @@ class ReducedEvaluator(MatrixEvaluator):
             s = np.linalg.svd(np.nan_to_num(M), compute_uv=False)
         return ~(s[:, -1] > SINGULAR_MASS * s[:, 0])
 
-    def all_eigenvalues(self, params) -> list[np.ndarray]:
-        """Every eigenvalue of the reduced model per set (complex, descending real part)."""
+    def all_eigenvalues(self, params, progress=None) -> list[np.ndarray]:
+        """Every eigenvalue of the reduced model per set (complex, descending real part);
+        ``progress(k)`` is called as each block of ``k`` sets is done."""
         P = self.parameter_array(params)
         n = P.shape[1]
         size = min(CHUNK, max(1, -(-n // max(self.threads, 1))))
@@ -351,9 +352,9 @@ class ReducedEvaluator(MatrixEvaluator):
                 from concurrent.futures import ThreadPoolExecutor
 
                 with ThreadPoolExecutor(self.threads) as pool:  # LAPACK releases the GIL
-                    parts = list(pool.map(self._chunk, blocks))
+                    parts = [_advanced(part, progress) for part in pool.map(self._chunk, blocks)]
             else:
-                parts = [self._chunk(block) for block in blocks]
+                parts = [_advanced(self._chunk(block), progress) for block in blocks]
         return [lam for part in parts for lam in part]
 
     def _chunk(self, P) -> list[np.ndarray]:
@@ -406,11 +407,18 @@ class ReducedEvaluator(MatrixEvaluator):
         finite = finite_pencil_eigenvalues(alpha, beta)
         return alpha[finite] / beta[finite]
 
-    def eigenvalues(self, params, region=None) -> list[np.ndarray]:
-        """Reduced eigenvalues in the region per set (list of complex arrays, descending real part)."""
+    def eigenvalues(self, params, region=None, progress=None) -> list[np.ndarray]:
+        """Reduced eigenvalues in the region per set (list of complex arrays, descending real
+        part); ``progress`` as for :meth:`all_eigenvalues`."""
         region = resolve_region(region, self.region)
         return [lam if np.isnan(lam.real).any() else lam[in_region(lam, region)]
-                for lam in self.all_eigenvalues(params)]
+                for lam in self.all_eigenvalues(params, progress)]
+
+
+def _advanced(part: list, progress) -> list:
+    if progress is not None:
+        progress(len(part))
+    return part
 
 
 

@@ -41,6 +41,7 @@ nominal sets, grouped by frequency, with their growth rates.
 from __future__ import annotations
 
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -126,15 +127,25 @@ def stratified(n: int, lo: float, hi: float, rng: np.random.Generator) -> np.nda
     return lo + (hi - lo) * (rng.permutation(n) + rng.random(n)) / max(n, 1)
 
 
+@contextmanager
+def _silent_stage(name: str, total: int | None = None, unit: str = "task"):
+    yield lambda k=1: None
+
+
 class FEStability:
     """The study's stability step for one matrix model (see module doc)."""
 
-    def __init__(self, model, options: FEStudyOptions | None = None, seed: int = 0, executor=None, log=None):
+    def __init__(self, model, options: FEStudyOptions | None = None, seed: int = 0, executor=None, log=None,
+                 stage=None):
+        """``log(message)`` reports steps; ``stage(name, total=n)`` (as
+        :meth:`modelgen.uq.progress.Stages.stage`) times the long batched evaluation and
+        shows its progress over the ``n`` sets."""
         self.model = model
         self.options = options or FEStudyOptions()
         self.seed = int(seed)
         self.executor = executor
         self.log = log or (lambda message: None)
+        self.stage = stage or _silent_stage
         names = operating_names(model)
         self.fixed = {k: float(v) for k, v in self.options.values.items() if k in names}
         ranges = {k: v for k, v in model.spec.mechanics.ranges.items() if k not in self.fixed}
@@ -216,8 +227,9 @@ class FEStability:
             lam = exact
         elif self.reduced is not None:
             at = time.perf_counter()
-            self.log(f"{self.model.name}: reduced eigenvalues of {n} sets (d = {self.reduced.d})")
-            lam = self.reduced.eigenvalues(full, self.region)
+            with self.stage(f"{self.model.name}: reduced eigenvalues (d = {self.reduced.d})", total=n,
+                            unit="set") as advance:
+                lam = self.reduced.eigenvalues(full, self.region, progress=advance)
             self.report["reduced"]["seconds"]["sets"] = time.perf_counter() - at
             self.report["reduced"]["seconds_per_set"] = (time.perf_counter() - at) / n
         else:

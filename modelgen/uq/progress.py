@@ -32,17 +32,18 @@ class Stages:
             print(f"modelgen: {message}", file=self.stream, flush=True)
 
     @contextmanager
-    def stage(self, name: str, total: int | None = None):
-        """Context yielding ``advance(k)``; the elapsed time is stored under ``name``."""
+    def stage(self, name: str, total: int | None = None, unit: str = "task"):
+        """Context yielding ``advance(k)`` (``k`` more of ``total`` items of ``unit`` done); the
+        elapsed time is stored under ``name``."""
         t0 = time.perf_counter()
         bar = None
         done = [0]
         if not self.quiet and self.tty and total:
             from tqdm import tqdm
 
-            bar = tqdm(total=total, desc=name, file=self.stream, leave=False, unit="task")
+            bar = tqdm(total=total, desc=name, file=self.stream, leave=False, unit=unit)
         elif total:
-            self.log(f"{name}: {total} tasks")
+            self.log(f"{name}: {total} {unit}s")
 
         def advance(k: int = 1) -> None:
             done[0] += k

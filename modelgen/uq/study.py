@@ -181,7 +181,7 @@ def _stability_step(name: str, opts: StudyOptions, executor: Executor, stages: S
     if getattr(model, "kind", "") == "matrices":
         from ..fe.study import FEStability
 
-        return FEStability(model, opts.fe, seed=opts.seed, executor=executor, log=stages.log)
+        return FEStability(model, opts.fe, seed=opts.seed, executor=executor, log=stages.log, stage=stages.stage)
     return _EvaluatorStep(name, opts.backend)
 
 
