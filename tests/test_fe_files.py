@@ -75,6 +75,22 @@ def test_matrix_file_problems(files):
     assert "unknown format" in message
 
 
+@pytest.mark.parametrize("header", ["array real general\n100000 100000", "array real symmetric\n3 3",
+                                    "coordinate real general\n2 2 100000000000"])
+def test_a_matrix_market_header_declaring_more_than_the_file_holds_is_refused_before_reading(files, header):
+    (files.dir / "big.mtx").write_text(f"%%MatrixMarket matrix {header}\n1.0\n")
+    message = error_of(files('Kk = "spring45.mat:Kk"', 'Kk = "big.mtx"'))
+    assert "matrices.Kk" in message and "'big.mtx' declares" in message and "bytes can hold" in message
+
+
+def test_a_matrix_market_file_of_exactly_its_declared_size_is_read(files):
+    (files.dir / "small.mtx").write_text("%%MatrixMarket matrix array real general\n2 2\n1\n0\n0\n1\n")
+    from modelgen.fe.matrices import read_matrix
+
+    matrix = read_matrix("small.mtx", files.dir, source="x.toml", key="matrices.E")
+    np.testing.assert_array_equal(matrix.toarray(), np.eye(2))
+
+
 def test_bad_values_and_shapes(files):
     scipy.io.savemat(files.dir / "nan.mat", {"A": np.array([[1.0, np.nan], [0.0, 1.0]]), "B": np.ones((3, 3)),
                                               "C": np.ones((2, 3)), "S": np.array([["a", "b"]])})

@@ -69,6 +69,8 @@ def read_matrix(reference: str, base: Path, *, source: str, key: str) -> sp.csr_
             EOFError, IndexError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise fail(f"cannot read matrix file {file!r} as {suffix}: {first}") from None
+    except MemoryError:
+        raise fail(f"matrix file {file!r} declares more data than fits in memory") from None
     return _checked(value, fail, f"{file}" + (f":{variable}" if variable else ""))
 
 
@@ -89,6 +91,7 @@ def _load(path: Path, suffix: str, variable: str, fail):
 
         if variable:
             raise fail(f"a Matrix Market file holds one matrix: drop ':{variable}'")
+        _check_matrix_market_size(path, fail)
         return scipy.io.mmread(str(path))
     if suffix == ".npy":
         if variable:
@@ -103,6 +106,24 @@ def _load(path: Path, suffix: str, variable: str, fail):
         if variable not in members:
             raise fail(f"array {variable!r} not in {path.name!r} (arrays: {', '.join(members) or 'none'})")
         return archive[variable]
+
+
+def _check_matrix_market_size(path: Path, fail) -> None:
+    """Refuse a Matrix Market header that declares more values than the file can hold
+    (each value takes at least 2 bytes, each coordinate entry at least 4), before
+    anything is allocated for them."""
+    import scipy.io
+
+    rows, cols, entries, layout, _field, symmetry = scipy.io.mminfo(str(path))
+    if layout == "array":
+        n = rows * (rows + 1) // 2 if symmetry != "general" and rows == cols else rows * cols
+        least = 2 * n
+    else:
+        n, least = entries, 4 * entries
+    size = path.stat().st_size
+    if least > size:
+        raise fail(f"{path.name!r} declares {rows} x {cols} with {n} values, more than its {size} bytes can hold "
+                   "(a truncated or corrupt file)")
 
 
 def _mat_variables(path: Path) -> list[str]:
