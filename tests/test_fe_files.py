@@ -75,7 +75,7 @@ def test_matrix_file_problems(files):
     assert "unknown format" in message
 
 
-@pytest.mark.parametrize("header", ["array real general\n100000 100000", "array real symmetric\n3 3",
+@pytest.mark.parametrize("header", ["array real general\n100000 100000", "array real symmetric\n3000 3000",
                                     "coordinate real general\n2 2 100000000000"])
 def test_a_matrix_market_header_declaring_more_than_the_file_holds_is_refused_before_reading(files, header):
     (files.dir / "big.mtx").write_text(f"%%MatrixMarket matrix {header}\n1.0\n")
