@@ -83,6 +83,13 @@ def test_a_matrix_market_header_declaring_more_than_the_file_holds_is_refused_be
     assert "matrices.Kk" in message and "'big.mtx' declares" in message and "bytes can hold" in message
 
 
+def test_a_matlab_73_file_is_named_as_such(files):
+    header = b"MATLAB 7.3 MAT-file, Platform: GLNXA64, HDF5 schema 1.00 .".ljust(116) + b"\0" * 8 + b"\x00\x02IM"
+    (files.dir / "v73.mat").write_bytes(header + b"\0" * (512 - 128) + b"\x89HDF\r\n\x1a\n" + b"\0" * 100)
+    message = error_of(files('Kk = "spring45.mat:Kk"', 'Kk = "v73.mat:Kk"'))
+    assert "matrices.Kk" in message and "MATLAB v7.3 (HDF5)" in message and "-v7" in message
+
+
 def test_a_matrix_market_file_of_exactly_its_declared_size_is_read(files):
     (files.dir / "small.mtx").write_text("%%MatrixMarket matrix array real general\n2 2\n1\n0\n0\n1\n")
     from modelgen.fe.matrices import read_matrix

@@ -81,7 +81,11 @@ def _load(path: Path, suffix: str, variable: str, fail):
         if not variable:
             raise fail(f"name the variable of {path.name!r}: \"{path.name}:NAME\" "
                        f"(variables: {', '.join(_mat_variables(path)) or 'none'})")
-        content = scipy.io.loadmat(str(path), variable_names=[variable])
+        try:
+            content = scipy.io.loadmat(str(path), variable_names=[variable])
+        except NotImplementedError:
+            raise fail(f"{path.name!r} is a MATLAB v7.3 (HDF5) file, which is not read: save it with "
+                       "save(file, ..., '-v7') or export the matrices as Matrix Market (.mtx)") from None
         if variable not in content:
             raise fail(f"variable {variable!r} not in {path.name!r} "
                        f"(variables: {', '.join(_mat_variables(path)) or 'none'})")
