@@ -64,11 +64,11 @@ coefficient = "mu"
 force = "F_n*t"
 
 [matrices]
-M = "structure.npz:M"
-K0 = "structure.npz:K0"
+M = "structure.mat:M"
+K0 = "structure.mat:K0"
 KR = "KR.npz"
-DG = "structure.npz:DG"
-KG = "structure.npz:KG"
+DG = "structure.mat:DG"
+KG = "structure.mat:KG"
 n = "n.mtx"
 t = "t.mtx"
 
@@ -179,7 +179,7 @@ def write_example(folder, n_disc: int = 100, n_pad: int = 10) -> dict[str, Path]
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     mats = matrices(n_disc, n_pad)
-    np.savez(folder / "structure.npz", **{key: mats[key].toarray() for key in ("M", "K0", "DG", "KG")})
+    scipy.io.savemat(folder / "structure.mat", {key: mats[key].tocsc() for key in ("M", "K0", "DG", "KG")})
     sp.save_npz(folder / "KR.npz", mats["KR"])
     for key in ("n", "t"):
         scipy.io.mmwrite(str(folder / f"{key}.mtx"), mats[key].reshape(1, -1) if key == "n" else
