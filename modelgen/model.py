@@ -90,7 +90,7 @@ def shipped_models() -> list[str]:
 def resolve(name_or_path) -> Path:
     """Path of a shipped model name or of a user's model file."""
     text = str(name_or_path)
-    shown = text if len(text) <= 80 else text[:79] + "…"
+    shown = text if len(text) <= 80 else "…" + text[-79:]   # the file name is at the end
     looks_like_path = isinstance(name_or_path, Path) or text.endswith(".toml") or os.sep in text
     if looks_like_path:
         path = Path(text).expanduser()
