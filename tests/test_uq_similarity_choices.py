@@ -103,7 +103,8 @@ def _run(data, out, *extra):
 
 @pytest.mark.parametrize("choice", ["per-application", "model"])
 def test_operating_point_choices_run_end_to_end(tiny, tmp_path, choice):
-    summary, rows = _run(tiny, tmp_path / choice, "--operating-point", choice)
+    # only the Ostermeyer law is asserted on: the study of that one model is enough
+    summary, rows = _run(tiny, tmp_path / choice, "--operating-point", choice, "--models", "hoffmann_ostermeyer")
     res = summary["results"]["hoffmann_ostermeyer"]
     assert summary["operating_point"]["choice"] == choice == res["similarity"]["choice"]
     assert summary["provenance"]["options"]["operating_point"] == choice
