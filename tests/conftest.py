@@ -2,13 +2,17 @@
 
 * Every test session uses its own empty cache folder (``MODELGEN_CACHE_DIR``), so no test
   reads what an earlier run or the user's own cache left behind, and the suite never
-  writes into the user's cache. Subprocesses started by tests inherit it.
+  writes into the user's cache. Subprocesses started by tests inherit it. With
+  pytest-xdist the workers of one session share it (cache entries are written
+  atomically), so each model is derived and compiled once per session, not per worker.
 * Property-based tests are derandomised on CI (reproducible runs).
 * Every per-application fit the suite makes in this process is recorded
   (:data:`FITS`), so ``test_zz_fit_invariants.py`` can check them all (no ``ok`` fit with
-  a NaN parameter).
+  a NaN parameter). The same check runs again when the process's session ends, since
+  with pytest-xdist that test sees only the fits of the worker it runs in.
 """
 
+import math
 import os
 
 import pytest
@@ -37,12 +41,21 @@ def _record_fits():
     base.Estimator.result = result
     yield
     base.Estimator.result = original
+    bad = [(law, params) for law, status, params, _ in FITS
+           if status == "ok" and not all(math.isfinite(v) for v in params.values())]
+    assert not bad, f"ok fits with a non-finite parameter: {bad[:5]}"
 
 
 @pytest.fixture(scope="session", autouse=True)
 def _session_cache(tmp_path_factory):
     previous = os.environ.get("MODELGEN_CACHE_DIR")
-    os.environ["MODELGEN_CACHE_DIR"] = str(tmp_path_factory.mktemp("modelgen-cache"))
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        # the workers' base folders share one parent, made new for each session
+        folder = tmp_path_factory.getbasetemp().parent / "modelgen-cache"
+        folder.mkdir(exist_ok=True)
+    else:
+        folder = tmp_path_factory.mktemp("modelgen-cache")
+    os.environ["MODELGEN_CACHE_DIR"] = str(folder)
     yield
     if previous is None:
         os.environ.pop("MODELGEN_CACHE_DIR", None)
