@@ -78,7 +78,7 @@ def _sigterm_unwinds():
 def main(argv: list[str] | None = None) -> int:
     try:
         with _sigterm_unwinds():
-            cli.main(args=argv, prog_name="modelgen", standalone_mode=False)
+            status = cli.main(args=argv, prog_name="modelgen", standalone_mode=False)
     except Terminated:
         click.echo("modelgen: terminated", err=True)
         return 128 + signal.SIGTERM
@@ -104,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
         return exc.exit_code
     except click.exceptions.Exit as exc:
         return exc.exit_code
-    return 0
+    return status if isinstance(status, int) else 0   # click returns an Exit's status without standalone mode
 
 
 if __name__ == "__main__":

@@ -27,6 +27,11 @@ def test_docs_writes_the_derived_equation_pages(tmp_path):
     assert page.startswith("<!-- DO NOT EDIT")
     assert "## MAD form" in page and "$$" in page
     assert (tmp_path / "hoffmann_coulomb.md").is_file()
+    from modelgen.cli import main
+
+    assert main(["docs", "hoffmann_coulomb", "--check", "--out", str(tmp_path)]) == 0
+    (tmp_path / "hoffmann_coulomb.md").write_text("edited by hand\n")
+    assert main(["docs", "hoffmann_coulomb", "--check", "--out", str(tmp_path)]) == 1  # stale: a failing status
 
 
 def test_generate_into_a_folder_emits_both_backends(tmp_path):

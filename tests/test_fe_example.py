@@ -131,6 +131,19 @@ def test_progress_counts_every_set_once_and_changes_no_eigenvalue(reduced):
         np.testing.assert_array_equal(a, b)
 
 
+def test_cea_command_says_when_its_shift_budget_leaves_the_region_uncovered(tmp_path, capsys):
+    from modelgen.cli import main
+
+    path = write_example(tmp_path)["coulomb"]
+    assert main(["cea", str(path), "--per-shift", "8", "--max-shifts", "1"]) == 1
+    captured = capsys.readouterr()
+    assert "INCOMPLETE" in captured.out and "raise --per-shift (now 8) or --max-shifts (now 1)" in captured.err
+    assert main(["cea", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "INCOMPLETE" not in out and "coverage 100.0 %" in out
+    assert main(["cea", str(path), "--max-shifts", "0"]) == 2
+
+
 def test_full_solves_through_an_executor(example):
     from modelgen.uq.executor import Executor
 

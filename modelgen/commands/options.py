@@ -36,6 +36,9 @@ MAX_ALPHAS = 11
 FE_CHECKS = click.IntRange(0, 50)
 #: points per axis of a matrix model's stability map in the study
 FE_MAP = click.IntRange(0, 200)
+#: ``cea``: eigenvalues per shift and the shift budget
+CEA_PER_SHIFT = click.IntRange(1, 2000)
+CEA_MAX_SHIFTS = click.IntRange(1, 1000)
 #: waiting for a Dask scheduler to answer, s
 SCHEDULER_TIMEOUT = click.FloatRange(0.1, 600.0)
 _SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
