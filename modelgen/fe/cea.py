@@ -292,7 +292,7 @@ def _shift_solve(pencil: _Pencil, sigma: complex, k: int, options: CEAOptions) -
 
     size = 2 * n
     k = min(k, size - 2)
-    ncv = min(options.krylov or max(2 * k + 1, 40), size - 1)
+    ncv = min(max(options.krylov or max(2 * k + 1, 40), k + 2), size)    # ARPACK: k + 1 < ncv <= size
     rng = np.random.default_rng(options.seed)
     v0 = rng.standard_normal(size) + 1j * rng.standard_normal(size)
     operator = sla.LinearOperator((size, size), matvec=apply, dtype=complex)

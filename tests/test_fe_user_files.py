@@ -1,0 +1,143 @@
+"""Matrix models written from the docs alone, with generated matrices: a user's own
+parameter names, a law without states coupled through a `[contact]` velocity, the shipped
+Coulomb law named by its file name, checked against dense solves built here."""
+
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse as sp
+
+from modelgen.fe.cea import CEAOptions, solve_region
+
+N_NODES = 6                    # a chain of nodes with a tangential and a normal displacement
+REGION = (-500.0, 500.0, 1.0, 1e5)
+
+
+def _chain(n: int, k: float) -> np.ndarray:
+    K = np.zeros((n, n))
+    for i in range(n - 1):
+        K[i:i + 2, i:i + 2] += k * np.array([[1.0, -1.0], [-1.0, 1.0]])
+    return K + 0.2 * k * np.eye(n)
+
+
+def structure(seed: int = 0) -> dict[str, np.ndarray]:
+    """Mass, stiffness, a circulatory friction stiffness, a gyroscopic matrix and the
+    contact row/column of a small strip (2 * N_NODES DOF)."""
+    rng = np.random.default_rng(seed)
+    n = 2 * N_NODES
+    M = np.diag(0.01 * (1.0 + 0.3 * rng.random(n)))
+    K = np.zeros((n, n))
+    K[:N_NODES, :N_NODES] = _chain(N_NODES, 4e5)
+    K[N_NODES:, N_NODES:] = _chain(N_NODES, 1e5)
+    KR = np.zeros((n, n))
+    KR[np.arange(N_NODES), N_NODES + np.arange(N_NODES)] = -1e5      # mu * normal force on the tangential DOF
+    G = np.zeros((n, n))
+    G[np.arange(N_NODES), N_NODES + np.arange(N_NODES)] = 0.01
+    G -= G.T
+    t = np.r_[np.ones(N_NODES), np.zeros(N_NODES)] / N_NODES           # friction force per unit coefficient / F_n
+    s = -t * 1.0                                                        # sliding speed perturbation: -mean(u_dot)
+    return dict(M=M, K=K, KR=KR, G=G, t=t, s=s)
+
+
+MECHANICS = """
+[mechanics]
+name = "strip"
+kind = "matrices"
+
+[parameters]
+speed = { default = 50.0, unit = "rad/s", description = "disc speed" }
+kappa = { default = 0.5, unit = "-", description = "coefficient KR was built with" }
+radius = { default = 0.1, unit = "m", description = "friction radius" }
+preload = { default = 300.0, unit = "N", description = "normal force" }
+
+[friction]
+coefficient = "mu"
+force = "preload*t"
+
+[matrices]
+Mm = "struct.npz:Mm"
+Ks = "struct.npz:Ks"
+KR = "fric.npz"
+G = "struct.npz:G"
+t = "t.npy"
+s = "s.npy"
+
+[assembly]
+M = "Mm"
+D = "2*Mm + speed*G"
+K = "Ks + (mu/kappa)*KR"
+
+[contact.v_r]
+value = "speed*radius"
+velocity = "s"
+"""
+
+FALLING = """
+[law]
+name = "falling"
+inputs = ["v_r"]
+coefficient = "f_kin + (f_stat - f_kin)/(1 + v_r/v_c)"
+
+[parameters]
+f_stat = { default = 0.6, unit = "-", description = "coefficient at rest" }
+f_kin = { default = 0.3, unit = "-", description = "coefficient at high speed" }
+v_c = { default = 2.0, unit = "m/s", description = "characteristic speed" }
+
+[measured]
+coefficient = "mu"
+v_r = "velocity"
+
+[similarity]
+quantity = "v_r"
+
+[similarity.exponents]
+f_stat = {}
+f_kin = {}
+v_c = { quantity = 1 }
+"""
+
+
+def write_model(folder: Path, friction: str, data: dict) -> Path:
+    """The strip's files in ``folder``; the composed file names the law as ``friction``."""
+    np.savez(folder / "struct.npz", Mm=data["M"], Ks=data["K"], G=data["G"])
+    sp.save_npz(folder / "fric.npz", sp.csr_matrix(0.5 * data["KR"]))
+    np.save(folder / "t.npy", data["t"])
+    np.save(folder / "s.npy", data["s"])
+    (folder / "strip.toml").write_text(MECHANICS)
+    (folder / "falling.toml").write_text(FALLING)
+    path = folder / "strip_model.toml"
+    path.write_text(f'[model]\nname = "strip_model"\nmechanics = "strip.toml"\nfriction = "{friction}"\n')
+    return path
+
+
+def dense_region_eigenvalues(M, D, K, region=REGION) -> np.ndarray:
+    """Eigenvalues of the companion linearisation in ``region``, by dense QZ."""
+    n = M.shape[0]
+    Z, eye = np.zeros((n, n)), np.eye(n)
+    ev = scipy.linalg.eig(np.block([[Z, eye], [-K, -D]]), np.block([[eye, Z], [Z, M]]), right=False)
+    ev = ev[np.isfinite(ev)]
+    re_lo, re_hi, im_lo, im_hi = region
+    return ev[(ev.real > re_lo) & (ev.real < re_hi) & (ev.imag > im_lo) & (ev.imag < im_hi)]
+
+
+def assert_same_eigenvalues(found, expected, rtol=1e-8):
+    found, expected = np.asarray(found), np.asarray(expected)
+    assert len(found) == len(expected) > 0
+    for z in expected:
+        assert np.min(np.abs(found - z)) <= rtol * abs(z)
+
+
+def test_arnoldi_runs_on_a_linearisation_barely_larger_than_the_shifts_eigenvalues():
+    """ARPACK needs k + 1 < ncv <= size: a 13-DOF problem (26 rows, k = 24) and a re-solve
+    with twice k above a user's Krylov size are solved, not refused by ARPACK."""
+    rng = np.random.default_rng(1)
+    for n, options in ((13, CEAOptions(dense_below=0)),
+                       (40, CEAOptions(dense_below=0, per_shift=4, krylov=8, max_per_shift=64))):
+        K = sp.diags(1e4 * (1 + rng.random(n))) + sp.diags(-2e3 * np.ones(n - 1), 1)
+        K = (K + K.T).tocsr()
+        M, D = sp.eye(n, format="csr"), 0.1 * sp.eye(n, format="csr")
+        result = solve_region(M, D, K, (-10.0, 10.0, 0.0, 1e3), options)
+        assert result.complete
+        assert_same_eigenvalues(result.eigenvalues, dense_region_eigenvalues(M.toarray(), D.toarray(), K.toarray()))
+
