@@ -5,9 +5,11 @@ Coulomb law named by its file name, checked against dense solves built here."""
 from pathlib import Path
 
 import numpy as np
+import pytest
 import scipy.linalg
 import scipy.sparse as sp
 
+import modelgen
 from modelgen.fe.cea import CEAOptions, solve_region
 
 N_NODES = 6                    # a chain of nodes with a tangential and a normal displacement
@@ -126,6 +128,26 @@ def assert_same_eigenvalues(found, expected, rtol=1e-8):
     assert len(found) == len(expected) > 0
     for z in expected:
         assert np.min(np.abs(found - z)) <= rtol * abs(z)
+
+
+@pytest.mark.parametrize("dense_below", [400, 0])        # dense QZ and shift-invert Arnoldi
+def test_a_law_without_states_couples_through_the_contact_velocity(tmp_path, dense_below):
+    data = structure()
+    model = modelgen.load_model(write_model(tmp_path, "falling.toml", data))
+    evaluator = model.evaluator(backend="sparse", options=CEAOptions(dense_below=dense_below))
+    sets = {"speed": [20.0, 60.0], "f_stat": [0.6, 0.8]}
+    found = evaluator.eigenvalues(sets, region=REGION)
+    for i, (speed, f_stat) in enumerate(zip(sets["speed"], sets["f_stat"])):
+        f_kin, v_c, v_r = 0.3, 2.0, speed * 0.1
+        mu0 = f_kin + (f_stat - f_kin) / (1 + v_r / v_c)
+        slope = -(f_stat - f_kin) / v_c / (1 + v_r / v_c) ** 2             # d mu / d v_r
+        D = 2 * data["M"] + speed * data["G"] - slope * np.outer(300.0 * data["t"], data["s"])
+        K = data["K"] + mu0 * data["KR"]
+        assert_same_eigenvalues(found[i], dense_region_eigenvalues(data["M"], D, K))
+    # the falling characteristic is a negative damping: the same coefficient held constant
+    # (f_stat = f_kin = mu0) has one unstable mode less
+    frozen = evaluator.eigenvalues({"speed": 60.0, "f_stat": 0.425, "f_kin": 0.425}, region=REGION)[0]
+    assert np.sum(np.real(found[1]) > 0) == np.sum(np.real(frozen) > 0) + 1
 
 
 def test_arnoldi_runs_on_a_linearisation_barely_larger_than_the_shifts_eigenvalues():

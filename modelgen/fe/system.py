@@ -231,8 +231,8 @@ def border(M, D, K, N, S, g, A, B, c_s, c_u):
     """
     n, ns = M.shape[0], np.shape(A)[0]
     size, mu = n + ns + 1, n + ns
-    A, B = np.reshape(A, (ns, ns)), np.reshape(B, (ns, -1))
     c_s, c_u = np.reshape(c_s, ns), np.reshape(c_u, -1)
+    A, B = np.reshape(A, (ns, ns)), np.reshape(B, (ns, c_u.size))
     N, S, g = np.reshape(N, (-1, n)), np.reshape(S, (-1, n)), np.reshape(g, n)
     states = np.arange(n, n + ns)
 
