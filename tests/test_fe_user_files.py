@@ -150,6 +150,32 @@ def test_a_law_without_states_couples_through_the_contact_velocity(tmp_path, den
     assert np.sum(np.real(found[1]) > 0) == np.sum(np.real(frozen) > 0) + 1
 
 
+def test_the_shipped_coulomb_law_is_found_by_its_file_name(tmp_path):
+    data = structure()
+    model = modelgen.load_model(write_model(tmp_path, "coulomb.toml", data))
+    assert list(model.parameters) == ["speed", "kappa", "radius", "preload", "mu"]
+    found = model.evaluator(backend="sparse").eigenvalues({"mu": 0.4, "speed": 30.0}, region=REGION)[0]
+    K = data["K"] + 0.4 * data["KR"]
+    assert_same_eigenvalues(found, dense_region_eigenvalues(data["M"], 2 * data["M"] + 30.0 * data["G"], K))
+
+
+def test_a_law_file_beside_the_model_takes_precedence_over_the_shipped_one(tmp_path):
+    path = write_model(tmp_path, "coulomb.toml", structure())
+    (tmp_path / "coulomb.toml").write_text(
+        '[law]\nname = "coulomb"\ninputs = []\ncoefficient = "mu"\n\n'
+        '[parameters]\nmu = { default = 0.123, unit = "-", description = "own coefficient" }\n')
+    assert modelgen.load_model(path).parameters["mu"] == 0.123
+
+
+def test_a_law_file_neither_beside_nor_shipped_names_both(tmp_path):
+    path = write_model(tmp_path, "colomb.toml", structure())
+    with pytest.raises(modelgen.errors.ModelFileError) as info:
+        modelgen.load_model(path)
+    message = str(info.value)
+    assert "strip_model.toml" in message and "model.friction" in message
+    assert "not found beside the model file" in message and "coulomb.toml" in message
+
+
 def test_arnoldi_runs_on_a_linearisation_barely_larger_than_the_shifts_eigenvalues():
     """ARPACK needs k + 1 < ncv <= size: a 13-DOF problem (26 rows, k = 24) and a re-solve
     with twice k above a user's Krylov size are solved, not refused by ARPACK."""
@@ -162,4 +188,3 @@ def test_arnoldi_runs_on_a_linearisation_barely_larger_than_the_shifts_eigenvalu
         result = solve_region(M, D, K, (-10.0, 10.0, 0.0, 1e3), options)
         assert result.complete
         assert_same_eigenvalues(result.eigenvalues, dense_region_eigenvalues(M.toarray(), D.toarray(), K.toarray()))
-

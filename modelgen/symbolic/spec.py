@@ -42,6 +42,7 @@ from pathlib import Path
 
 from . import expressions
 from ..errors import ModelFileError
+from ..paths import models_dir
 
 _IDENT_HINT = "letters, digits and '_', not starting with a digit or '_', not a Python keyword"
 #: longest name (parameter, coordinate, state, ..., model) in characters
@@ -760,11 +761,18 @@ def compose(path: Path, read_mechanics_file, check_composition) -> ModelSpec:
 
 
 def _beside(file: ModelFile, head: dict, key: str) -> Path:
+    """The file ``model.<key>`` names: relative to the composed file, else (a bare file
+    name such as ``coulomb.toml``) the shipped file of that name."""
     relative = file.text(head, key, "model")
     target = (file.path.parent / relative).resolve()
-    if not target.is_file():
-        raise file.fail(f"model.{key}", f"file {relative!r} not found beside the model file ({target})")
-    return target
+    if target.is_file():
+        return target
+    shipped = models_dir() / relative
+    if Path(relative).name == relative and shipped.is_file():
+        return shipped.resolve()
+    names = ", ".join(sorted(p.name for p in models_dir().glob("*.toml")))
+    raise file.fail(f"model.{key}", f"file {relative!r} not found beside the model file ({target}) "
+                                    f"nor among the shipped files ({names})")
 
 
 def check_law_inputs(law: LawSpec, mechanics_name: str, mechanics_file: str, provided, where: str = "") -> None:
