@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.io
 import scipy.linalg
 import scipy.sparse as sp
 
@@ -188,3 +189,39 @@ def test_arnoldi_runs_on_a_linearisation_barely_larger_than_the_shifts_eigenvalu
         result = solve_region(M, D, K, (-10.0, 10.0, 0.0, 1e3), options)
         assert result.complete
         assert_same_eigenvalues(result.eigenvalues, dense_region_eigenvalues(M.toarray(), D.toarray(), K.toarray()))
+
+
+def test_every_promised_matrix_format_reads_the_same_values(tmp_path):
+    """.mat dense and sparse, Matrix Market general/symmetric in coordinate and array
+    layout and the integer field, NumPy archives of both kinds and .npy."""
+    from modelgen.fe.matrices import read_matrix
+
+    rng = np.random.default_rng(2)
+    A = sp.random(7, 7, density=0.4, random_state=3, format="csr") * 10
+    S = (A + A.T).toarray()
+    Z = np.round(S).astype(np.int64)
+    scipy.io.savemat(tmp_path / "m.mat", {"dense": S, "sparse": sp.csc_matrix(S), "row": rng.random(7)})
+    scipy.io.mmwrite(tmp_path / "sym.mtx", sp.coo_matrix(S), symmetry="symmetric")
+    scipy.io.mmwrite(tmp_path / "symarray.mtx", S, symmetry="symmetric")
+    scipy.io.mmwrite(tmp_path / "general.mtx", A.toarray())
+    scipy.io.mmwrite(tmp_path / "int.mtx", sp.coo_matrix(Z), field="integer")
+    np.savez(tmp_path / "arrays.npz", S=S)
+    sp.save_npz(tmp_path / "sparse.npz", sp.csr_matrix(S))
+    np.save(tmp_path / "S.npy", S)
+    for reference, expected in (("m.mat:dense", S), ("m.mat:sparse", S), ("sym.mtx", S), ("symarray.mtx", S),
+                                ("general.mtx", A.toarray()), ("int.mtx", Z), ("arrays.npz:S", S),
+                                ("sparse.npz", S), ("S.npy", S)):
+        read = read_matrix(reference, tmp_path, source="x.toml", key="matrices.X")
+        np.testing.assert_allclose(read.toarray(), expected, rtol=1e-15, atol=0, err_msg=reference)
+    assert read_matrix("m.mat:row", tmp_path, source="x.toml", key="matrices.r").shape == (1, 7)
+
+
+def test_a_pattern_matrix_market_file_or_a_folder_is_refused_in_one_line(tmp_path):
+    from modelgen.fe.matrices import read_matrix
+
+    (tmp_path / "p.mtx").write_text("%%MatrixMarket matrix coordinate pattern general\n3 3 2\n1 1\n2 3\n")
+    with pytest.raises(modelgen.errors.ModelFileError, match="key 'matrices.P': 'p.mtx' is a pattern Matrix Market"):
+        read_matrix("p.mtx", tmp_path, source="x.toml", key="matrices.P")
+    (tmp_path / "folder.mtx").mkdir()
+    with pytest.raises(modelgen.errors.ModelFileError, match="'folder.mtx' is not a regular file"):
+        read_matrix("folder.mtx", tmp_path, source="x.toml", key="matrices.P")

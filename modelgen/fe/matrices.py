@@ -60,7 +60,8 @@ def read_matrix(reference: str, base: Path, *, source: str, key: str) -> sp.csr_
     if suffix not in SUFFIXES:
         raise fail(f"matrix file {file!r} has an unknown format (use {', '.join(SUFFIXES)})")
     if not path.is_file():
-        raise fail(f"matrix file {file!r} not found ({path})")
+        what = "is not a regular file" if path.exists() else "not found"
+        raise fail(f"matrix file {file!r} {what} ({path})")
     try:
         value = _load(path, suffix, variable, fail)
     except ModelFileError:
@@ -113,12 +114,15 @@ def _load(path: Path, suffix: str, variable: str, fail):
 
 
 def _check_matrix_market_size(path: Path, fail) -> None:
-    """Refuse a Matrix Market header that declares more values than the file can hold
+    """Refuse a pattern file (no values) and a Matrix Market header that declares more values than the file can hold
     (each value takes at least 2 bytes, each coordinate entry at least 4), before
     anything is allocated for them."""
     import scipy.io
 
-    rows, cols, entries, layout, _field, symmetry = scipy.io.mminfo(str(path))
+    rows, cols, entries, layout, field, symmetry = scipy.io.mminfo(str(path))
+    if field == "pattern":
+        raise fail(f"{path.name!r} is a pattern Matrix Market file: it holds positions, no values "
+                   "(write the matrix with field real or integer)")
     if layout == "array":
         n = rows * (rows + 1) // 2 if symmetry != "general" and rows == cols else rows * cols
         least = 2 * n
