@@ -225,3 +225,14 @@ def test_a_pattern_matrix_market_file_or_a_folder_is_refused_in_one_line(tmp_pat
     (tmp_path / "folder.mtx").mkdir()
     with pytest.raises(modelgen.errors.ModelFileError, match="'folder.mtx' is not a regular file"):
         read_matrix("folder.mtx", tmp_path, source="x.toml", key="matrices.P")
+
+
+def test_the_terms_the_coefficient_enters_are_shown_with_definitions_written_out(tmp_path):
+    from modelgen.fe.study import coefficient_terms
+
+    path = write_model(tmp_path, "coulomb.toml", structure())
+    mechanics = (tmp_path / "strip.toml").read_text()
+    mechanics = mechanics.replace('K = "Ks + (mu/kappa)*KR"', 'K = "Ks + half*KR"').replace(
+        "[friction]", '[definitions]\nratio = "mu/kappa"\nhalf = "ratio/2"\n\n[friction]')
+    (tmp_path / "strip.toml").write_text(mechanics)
+    assert coefficient_terms(modelgen.load_model(path).spec.mechanics) == ["K: (mu/(2*kappa))*KR"]

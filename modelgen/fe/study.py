@@ -465,7 +465,8 @@ def _plain(point: dict) -> dict:
 
 
 def coefficient_terms(mech) -> list[str]:
-    """The assembly terms the friction coefficient enters, as written (``"K: (mu/mu_ref)*KR"``)."""
+    """The assembly terms the friction coefficient enters, with the definitions written out
+    (``"K: (mu/mu_ref)*KR"`` also for ``kappa*KR`` with ``kappa = "mu/mu_ref"``)."""
     import sympy
 
     from ..symbolic import expressions
@@ -484,12 +485,19 @@ def coefficient_terms(mech) -> list[str]:
             seen.add(name)
         return False
 
+    def symbolic(tree):
+        return expressions.to_sympy(tree, {n: sympy.Symbol(n) for n in expressions.names_in(tree)})
+
+    # definitions written out (latest first: each uses only earlier ones), so that the
+    # terms show how the coefficient enters, not a shorthand's name
+    expansions = [(sympy.Symbol(name), symbolic(q.tree)) for name, q in reversed(mech.definitions.items())]
     for key in ("M", "D", "K"):
         for matrix, tree in mech.assembly[key].terms.items():
-            names = expressions.names_in(tree)
-            if uses(names):
-                text = sympy.sstr(expressions.to_sympy(tree, {n: sympy.Symbol(n) for n in names}))
-                out.append(f"{key}: ({text})*{matrix}")
+            if uses(expressions.names_in(tree)):
+                value = symbolic(tree)
+                for symbol, expansion in expansions:
+                    value = value.subs(symbol, expansion)
+                out.append(f"{key}: ({sympy.sstr(value)})*{matrix}")
     return out
 
 
