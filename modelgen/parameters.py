@@ -18,7 +18,8 @@ def broadcast(names: Sequence[str], defaults: Mapping[str, float], params: Mappi
 
     ``params`` maps a parameter name to a float or a 1-D array; names left out take their
     default. All arrays must share one length ``N`` (scalars broadcast to it; with only
-    scalars ``N = 1``). An unknown name, a 2-D array or a length mismatch raises
+    scalars ``N = 1``). An unknown name, a value that is not a real number (a string, a
+    complex number), a 2-D array or a length mismatch raises
     :class:`UserError` naming the parameter.
     """
     params = {} if params is None else params
@@ -32,7 +33,13 @@ def broadcast(names: Sequence[str], defaults: Mapping[str, float], params: Mappi
     n = None
     columns = []
     for name in names:
-        value = np.asarray(params.get(name, defaults[name]), dtype=np.float64)
+        given = params.get(name, defaults[name])
+        try:
+            value = np.asarray(given, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise UserError(f"parameter {name!r} must be a real number or a 1-D array of them "
+                            f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})",
+                            source="parameters") from None
         if value.ndim > 1:
             raise UserError(f"parameter {name!r} must be a scalar or 1-D array, got shape {value.shape}")
         if value.ndim == 1:

@@ -236,3 +236,10 @@ def test_the_terms_the_coefficient_enters_are_shown_with_definitions_written_out
         "[friction]", '[definitions]\nratio = "mu/kappa"\nhalf = "ratio/2"\n\n[friction]')
     (tmp_path / "strip.toml").write_text(mechanics)
     assert coefficient_terms(modelgen.load_model(path).spec.mechanics) == ["K: (mu/(2*kappa))*KR"]
+
+
+@pytest.mark.parametrize("value", ["abc", 1j, [0.3, "x"], {"a": 1}])
+def test_a_parameter_value_that_is_not_a_real_number_is_a_user_error(tmp_path, value):
+    model = modelgen.load_model(write_model(tmp_path, "coulomb.toml", structure()))
+    with pytest.raises(modelgen.errors.UserError, match="parameter 'mu' must be a real number"):
+        model.evaluator(backend="sparse").max_real({"mu": value})
