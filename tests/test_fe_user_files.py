@@ -243,3 +243,14 @@ def test_a_parameter_value_that_is_not_a_real_number_is_a_user_error(tmp_path, v
     model = modelgen.load_model(write_model(tmp_path, "coulomb.toml", structure()))
     with pytest.raises(modelgen.errors.UserError, match="parameter 'mu' must be a real number"):
         model.evaluator(backend="sparse").max_real({"mu": value})
+
+
+@pytest.mark.parametrize("tol", [-1e-3, 1.0, float("nan"), "1e-5", True])
+def test_a_reduction_tolerance_outside_0_1_is_refused_before_any_solve(tmp_path, tol, monkeypatch):
+    from modelgen.fe import evaluator as fe_evaluator
+
+    model = modelgen.load_model(write_model(tmp_path, "coulomb.toml", structure()))
+    monkeypatch.setattr(fe_evaluator.SparseEvaluator, "solve_sets",
+                        lambda *a, **k: pytest.fail("a full solve ran before the tolerance was checked"))
+    with pytest.raises(modelgen.errors.UserError, match="truncation tolerance"):
+        model.reduced(snapshots={"mu": [0.3, 0.5]}, tol=tol)

@@ -113,6 +113,14 @@ def snapshot_points(parameter_names, defaults, snapshots) -> np.ndarray:
     return broadcast(parameter_names, defaults, params)
 
 
+def check_tol(tol) -> float:
+    """The truncation tolerance ``σ_{d+1}/σ_1``: a number in [0, 1), else a UserError."""
+    if isinstance(tol, bool) or not isinstance(tol, (int, float, np.integer, np.floating)) or not 0 <= tol < 1:
+        raise UserError(f"tol={tol!r}: the truncation tolerance sigma_(d+1)/sigma_1 must be a number in [0, 1)",
+                        source="reduced")
+    return float(tol)
+
+
 def pod(vectors: list[np.ndarray], tol: float = 1e-5, dimension: int | None = None) -> tuple:
     """``(V, singular values, error estimate, energy error, all left singular vectors)`` of
     complex snapshot vectors (n, m_i)."""
@@ -150,6 +158,7 @@ def reduce(model, snapshots, region=None, *, tol: float = 1e-5, dimension: int |
     """
     if keep not in ("found", "region"):
         raise UserError(f"keep={keep!r}: choose 'found' or 'region'", source="reduced")
+    tol = check_tol(tol)
     if reuse is not None and (reuse.model.spec.hash != model.spec.hash or not reuse.basis.snapshot_vectors):
         raise UserError("reuse: a reduced evaluator of the same model (with its snapshot vectors) is needed",
                         source="reduced")
@@ -232,6 +241,7 @@ class ReducedEvaluator(MatrixEvaluator):
         rest, so each set is cheaper. Measure the result with :func:`compare` (between the
         points it interpolates, as any reduction).
         """
+        tol = check_tol(tol)
         region = resolve_region(region, self.region)
         started = time.perf_counter()
         P = (snapshot_points(self.parameter_names, self.defaults, points) if not isinstance(points, dict)
