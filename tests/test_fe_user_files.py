@@ -254,3 +254,17 @@ def test_a_reduction_tolerance_outside_0_1_is_refused_before_any_solve(tmp_path,
                         lambda *a, **k: pytest.fail("a full solve ran before the tolerance was checked"))
     with pytest.raises(modelgen.errors.UserError, match="truncation tolerance"):
         model.reduced(snapshots={"mu": [0.3, 0.5]}, tol=tol)
+
+
+def test_a_study_whose_every_set_violates_a_validity_condition_names_that_condition(tmp_path, capsys):
+    from modelgen.cli import main
+
+    path = write_model(tmp_path, "coulomb.toml", structure())
+    with open(tmp_path / "strip.toml", "a") as mechanics:
+        mechanics.write('\n[analysis]\nregion = [-500.0, 500.0, 1.0, 1e5]\n\n'
+                        '[[validity]]\ncondition = "speed > 0"\nreason = "disc at rest"\n')
+    status = main(["run", "--models", str(path), "--set", "speed=-1", "--out", str(tmp_path / "out"), "--quiet",
+                   "--bootstrap", "10", "--identification-draws", "0", "--no-sweeps", "--fe-map", "0"])
+    err = capsys.readouterr().err.strip()
+    assert status == 2 and err.count("\n") == 0
+    assert "strip_model: no usable application out of" in err and "reasons: disc at rest ×" in err

@@ -217,7 +217,8 @@ def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s, step) -
         reasons = step.reasons(peak_model, ids[invalid])
         for i, why in zip(np.flatnonzero(invalid), reasons):
             records[i].status = "failed"
-            records[i].reason = f"equilibrium invalid: {why or 'max Re not finite'}"
+            # the model's own reason first: it is the kind the one-line summary counts
+            records[i].reason = f"{why} (invalid steady state)" if why else "max Re not finite"
         values[invalid] = np.nan
     corner_lo, corner_hi = grid.corner_envelope(values)
     with np.errstate(invalid="ignore"):
