@@ -54,6 +54,8 @@ def test_every_application_at_its_own_speed_and_the_reduced_error_measured(files
     fe = ms.summary["fe"]
     assert fe["operating"]["Omega"]["kind"] == "range" and fe["operating"]["kappa_R"] == {"kind": "fixed",
                                                                                           "value": 1.5}
+    assert fe["operating"]["R"] == {"kind": "default", "value": 0.15}      # every mechanics parameter is listed
+    assert set(fe["operating"]) == set(ms.fe.model.spec.mechanics.parameters)
     assert fe["coefficient"]["enters"] == ["K: (kappa_R*mu)*KR"]
     speeds = np.array([ms.fe.row(r.application)["Omega"] for r in ms.records])
     # stratified: one speed in each sixth of the range

@@ -402,7 +402,10 @@ class FEStability:
             "solver": self.options.solver, "region": list(self.region), "dimension": self.model.system.n,
             "coefficient": {"name": self.coefficient, "enters": coefficient_terms(mech),
                             "assumptions": list(mech.assumptions)},
-            "operating": {**{k: {"kind": "fixed", "value": v} for k, v in self.fixed.items()},
+            "operating": {**{k: {"kind": "default", "value": float(self.model.parameters[k])}
+                             for k in operating_names(self.model)
+                             if k not in self.fixed and k not in self.ranges and k in self.model.parameters},
+                          **{k: {"kind": "fixed", "value": v} for k, v in self.fixed.items()},
                           **{k: {"kind": "range", "lo": lo, "hi": hi,
                                  "distribution": "uniform, stratified over the applications (seeded); one value "
                                                  "per application, shared by its band grid",
