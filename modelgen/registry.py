@@ -14,6 +14,8 @@ from pathlib import Path
 
 _MODELS: dict[str, object] = {}
 _EVALUATORS: dict[tuple, object] = {}
+#: lookup key -> (path, mtime_ns, size) of every file the model was read from
+_STAMPS: dict[str, tuple] = {}
 #: model names two different loaded models share -> their paths (looking them up by name is an error)
 _AMBIGUOUS: dict[str, set[str]] = {}
 
@@ -34,14 +36,50 @@ def model(name_or_path):
     if key in _AMBIGUOUS:
         raise UserError(f"two different models named {key!r} are loaded ({', '.join(sorted(_AMBIGUOUS[key]))}); "
                         "refer to them by path")
+    if key in _MODELS and _STAMPS.get(key) != source_stamp(_MODELS[key]):
+        _forget(_MODELS[key])                        # a file it was read from changed on disk: read it again
     if key not in _MODELS:
         loaded = load_model(name_or_path)
         _MODELS[key] = loaded
+        _STAMPS[key] = source_stamp(loaded)
         other = _MODELS.setdefault(loaded.name, loaded)
         if other is not loaded and (other.spec.hash, other.path) != (loaded.spec.hash, loaded.path):
             _AMBIGUOUS[loaded.name] = {str(other.path), str(loaded.path)}  # never answer by name for either
             del _MODELS[loaded.name]
+        elif other is loaded:
+            _STAMPS[loaded.name] = _STAMPS[key]
     return _MODELS[key]
+
+
+def source_stamp(loaded) -> tuple:
+    """``(path, mtime_ns, size)`` of every file ``loaded`` was read from: its model files
+    and, for a matrix model, its matrix files (``None`` entries for a file now missing)."""
+    spec = getattr(loaded, "spec", None)
+    files = [Path(f) for f in getattr(spec, "files", ())]
+    mechanics = getattr(spec, "mechanics", None)
+    matrices = getattr(mechanics, "matrices", None) or {}
+    if matrices:
+        from .fe.matrices import split_reference
+
+        base = Path(mechanics.path).parent
+        files += sorted({(base / split_reference(str(ref))[0]).expanduser() for ref in matrices.values()})
+    stamp = []
+    for path in files:
+        try:
+            status = path.stat()
+            stamp.append((str(path), status.st_mtime_ns, status.st_size))
+        except OSError:
+            stamp.append((str(path), None, None))
+    return tuple(stamp)
+
+
+def _forget(stale) -> None:
+    """Drop a loaded model under every key, and its evaluators."""
+    for key in [k for k, v in _MODELS.items() if v is stale]:
+        del _MODELS[key]
+        _STAMPS.pop(key, None)
+    for key in [k for k in _EVALUATORS if k[2] == str(Path(stale.path))]:
+        del _EVALUATORS[key]
 
 
 def evaluator(name_or_model, backend: str = "auto"):
@@ -66,7 +104,9 @@ def model_with_law(law_name: str):
 
 
 def clear() -> None:
-    """Forget every loaded model and evaluator (tests; files changed on disk)."""
+    """Forget every loaded model and evaluator (tests). Files changed on disk need no
+    call: a lookup compares the files' stamps and reads a changed model again."""
     _MODELS.clear()
     _EVALUATORS.clear()
     _AMBIGUOUS.clear()
+    _STAMPS.clear()

@@ -263,8 +263,40 @@ def test_a_study_whose_every_set_violates_a_validity_condition_names_that_condit
     with open(tmp_path / "strip.toml", "a") as mechanics:
         mechanics.write('\n[analysis]\nregion = [-500.0, 500.0, 1.0, 1e5]\n\n'
                         '[[validity]]\ncondition = "speed > 0"\nreason = "disc at rest"\n')
-    status = main(["run", "--models", str(path), "--set", "speed=-1", "--out", str(tmp_path / "out"), "--quiet",
-                   "--bootstrap", "10", "--identification-draws", "0", "--no-sweeps", "--fe-map", "0"])
+    options = ["--out", str(tmp_path / "out"), "--quiet", "--bootstrap", "10", "--identification-draws", "0",
+               "--no-sweeps", "--fe-map", "0"]
+    # refused before any work: no coefficient of friction in [0, 2] makes the set valid
+    status = main(["run", "--models", str(path), "--set", "speed=-1", *options])
     err = capsys.readouterr().err.strip()
     assert status == 2 and err.count("\n") == 0
-    assert "strip_model: no usable application out of" in err and "reasons: disc at rest ×" in err
+    assert "strip.toml" in err and "at speed=-1 the mechanics' validity fails for every coefficient" in err
+    assert "(disc at rest)" in err
+    # valid for some coefficients, not for any the applications measured: found per application
+    with open(tmp_path / "strip.toml", "a") as mechanics:
+        mechanics.write('\n[[validity]]\ncondition = "mu > 1.5"\nreason = "coefficient at most 1.5"\n')
+    status = main(["run", "--models", str(path), *options])
+    err = capsys.readouterr().err.strip()
+    assert status == 2 and err.count("\n") == 0
+    assert "strip_model: no usable application out of" in err and "(reasons: coefficient at most N ×461)" in err
+
+
+def test_a_model_file_changed_on_disk_is_read_again_by_the_registry(tmp_path):
+    from modelgen import registry
+
+    registry.clear()                       # other tests load models of the same name from other folders
+    path = write_model(tmp_path, "coulomb.toml", structure())
+    first = registry.model(path)
+    assert registry.model(path) is first and registry.model(str(path)) is first
+    mechanics = tmp_path / "strip.toml"
+    mechanics.write_text(mechanics.read_text().replace('preload = { default = 300.0', 'preload = { default = 310.0'))
+    again = registry.model(path)
+    assert again is not first and again.parameters["preload"] == 310.0 and first.parameters["preload"] == 300.0
+    assert registry.model("strip_model") is again                       # the name follows the new reading
+    values = dict(np.load(tmp_path / "struct.npz"))
+    np.savez(tmp_path / "struct.npz", **{**values, "Ks": 2.0 * values["Ks"]})   # a matrix file changes
+    third = registry.model(path)
+    assert third is not again
+    region = (-500.0, 500.0, 1.0, 1e5)
+    stiff = registry.evaluator(third, "sparse").max_real({"mu": [0.1]}, region)
+    soft = again.evaluator("sparse").max_real({"mu": [0.1]}, region)
+    assert np.isfinite(stiff).all() and np.isfinite(soft).all() and not np.allclose(stiff, soft)

@@ -122,6 +122,38 @@ def check_options(models: dict, options: FEStudyOptions) -> None:
                             "eigenvalues decide stability", source=str(m.spec.mechanics.path))
 
 
+#: coefficients of friction tried by :func:`check_operating` (the reader's physical range)
+_TRIED_COEFFICIENTS = np.linspace(0.0, 2.0, 201)
+
+
+def check_operating(model, options: FEStudyOptions) -> None:
+    """Refuse, before any work, operating parameters (fixed, defaults, or every one of 9
+    points per range and their combinations) at which the mechanics' validity conditions
+    fail for every coefficient of friction in [0, 2]: no application could be evaluated.
+    One line naming the condition's reason and the values."""
+    step = FEStability(model, options)
+    system = model.system
+    axes = {k: np.linspace(lo, hi, 9) for k, (lo, hi) in sorted(step.ranges.items())}
+    points = [{**step.fixed, **point} for point in _product(axes)]
+    names = list(step.full.parameter_names)
+    P = step.full.parameter_array({k: np.repeat([float(pt.get(k, model.parameters[k])) for pt in points],
+                                                _TRIED_COEFFICIENTS.size)
+                                   for k in names if k in model.parameters})
+    mu = np.tile(_TRIED_COEFFICIENTS, len(points))
+    conditions = system.scalars.validity(P[system.mech_rows], mu)
+    if not conditions:
+        return
+    holds = np.logical_and.reduce([ok for _, ok in conditions])
+    if holds.any():
+        return
+    reasons = [why for why, ok in conditions if not ok.any()] or [conditions[0][0]]
+    given = {**step.fixed, **{k: f"{lo:g}:{hi:g}" for k, (lo, hi) in step.ranges.items()}}
+    at = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in sorted(given.items()))
+    raise UserError(f"model {model.name!r}: at {at or 'the default parameters'} the mechanics' validity fails for "
+                    f"every coefficient of friction in [0, 2] ({reasons[0]}): no application can be evaluated",
+                    source=str(model.spec.mechanics.path))
+
+
 def stratified(n: int, lo: float, hi: float, rng: np.random.Generator) -> np.ndarray:
     """``n`` values uniform on ``[lo, hi]``, one in each of n equal slices, in random order."""
     return lo + (hi - lo) * (rng.permutation(n) + rng.random(n)) / max(n, 1)

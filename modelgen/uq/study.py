@@ -540,9 +540,11 @@ def check_matrix_options(models: dict, options: StudyOptions) -> StudyOptions:
             raise UserError(f"--mc: Monte Carlo is not available for matrix model {matrix[0]!r} (its reduced model "
                             "is built and checked over the applications' own parameter sets)")
     if options.fe is not None:
-        from ..fe.study import check_options
+        from ..fe.study import check_operating, check_options
 
         check_options(models, options.fe)
+        for name in matrix:
+            check_operating(models[name], options.fe)
     return options
 
 
