@@ -51,6 +51,28 @@ def test_info_summary(written, generated):
     assert info["problems"] == []
 
 
+@pytest.mark.parametrize("delimiter, decimal", [(";", ","), (";", "."), ("\t", "."), ("\t", ",")])
+def test_semicolon_and_tab_separated_exports_with_a_decimal_comma_read_the_same_values(tmp_path, delimiter, decimal):
+    import csv
+
+    source = tmp_path / "comma.csv"
+    synthesize(source, n_applications=3, seed=3, duration=DURATION, rate=RATE, schedule="drags")
+    with open(source, newline="") as fh:
+        header, *rows = list(csv.reader(fh))
+    path = tmp_path / "export.csv"           # e.g. a spreadsheet in a German locale: 0,41 and ; between fields
+    with open(path, "w") as fh:
+        fh.write(delimiter.join(header) + "\n")
+        for row in rows:
+            fh.write(delimiter.join(field.replace(".", decimal) for field in row) + "\n")
+    proc = open_procedure(path)
+    apps, plain = list(proc.applications()), list(open_procedure(source).applications())
+    assert [a.status for a in apps] == ["ok"] * 3
+    for app, reference in zip(apps, plain):
+        for col in ("time", "mu", "temperature", "normal_force", "velocity"):
+            np.testing.assert_array_equal(getattr(app, col), getattr(reference, col))
+    assert proc.info()["csv_dialect"] == {"delimiter": delimiter, "decimal_point": decimal}
+
+
 def test_sha256_is_of_file_bytes(written):
     import hashlib
 

@@ -124,7 +124,7 @@ def info(file, columns, contact, max_gap, force_offset, plot_out, as_json, per_a
         return
     r = summary["ranges"]
     lines = [
-        f"file          {summary['path']} ({summary['format']}, sha256 {summary['sha256'][:12]})",
+        f"file          {summary['path']} ({summary['format']}{_dialect(summary)}, sha256 {summary['sha256'][:12]})",
         f"applications  {summary['n_applications']} ({summary['n_ok']} ok, {summary['n_failed']} failed)",
         f"samples       {summary['n_samples']:,}",
         f"rate          {_fmt_spread(summary['rate_hz'], 'Hz')}",
@@ -213,3 +213,12 @@ def synth(out, procedure, law, scatter, schedule, n_applications, seed, duration
 
 
 synth.help = synth.help.replace("MAX_TOTAL_SAMPLES", f"{MAX_TOTAL_SAMPLES:,}")
+
+
+def _dialect(summary: dict) -> str:
+    """``", ';' separated, decimal comma"`` for a CSV file that is not comma-separated."""
+    d = summary.get("csv_dialect")
+    if not d or (d["delimiter"], d["decimal_point"]) == (",", "."):
+        return ""
+    shown = "tab" if d["delimiter"] == "\t" else repr(d["delimiter"])
+    return f", {shown} separated" + (", decimal comma" if d["decimal_point"] == "," else "")

@@ -410,14 +410,43 @@ def _parquet_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
         raise DataFileError(f"cannot read Parquet data ({_brief(exc)})", source=str(path)) from None
 
 
+#: field separators a CSV header is tried with (the one giving the most fields wins; ties: comma)
+CSV_DELIMITERS = (",", ";", "\t")
+_DECIMAL_COMMA = re.compile(r"^\s*\"?[-+]?\d+,\d+(?:[eE][-+]?\d+)?\"?\s*$")
+_DECIMAL_POINT = re.compile(r"\d\.\d")
+
+
+def csv_dialect(path: Path) -> tuple[str, str]:
+    """``(delimiter, decimal_point)`` of a CSV file, from its header and first data line.
+
+    The delimiter is the one of :data:`CSV_DELIMITERS` that splits the header into the
+    most fields; with ``;`` or a tab, numbers written with a decimal comma (``0,41``; a
+    spreadsheet in a German or French locale) are read as such when the first data line
+    has such a field and none with a decimal point."""
+    with open(path, "rb") as fh:
+        head = fh.read(1 << 16).decode("utf-8", errors="replace").lstrip("\ufeff")
+    lines = head.splitlines()
+    header = lines[0] if lines else ""
+    delimiter = max(CSV_DELIMITERS, key=lambda d: (len(header.split(d)), d == ","))
+    decimal = "."
+    first = next((line for line in lines[1:] if line.strip()), "")
+    if delimiter != "," and first:
+        fields = first.split(delimiter)
+        if any(_DECIMAL_COMMA.match(f) for f in fields) and not any(_DECIMAL_POINT.search(f) for f in fields):
+            decimal = ","
+    return delimiter, decimal
+
+
 def _csv_reader(path: Path, include: list[str] | None, types: dict | None):
     import pyarrow.csv as pcsv
 
+    delimiter, decimal = csv_dialect(path)
     return pcsv.open_csv(
         path,
         read_options=pcsv.ReadOptions(block_size=CSV_BLOCK_BYTES),
+        parse_options=pcsv.ParseOptions(delimiter=delimiter),
         convert_options=pcsv.ConvertOptions(include_columns=include, column_types=types,
-                                            strings_can_be_null=True),
+                                            strings_can_be_null=True, decimal_point=decimal),
     )
 
 
@@ -679,6 +708,8 @@ class Procedure:
         out = {
             "path": str(self.path),
             "format": self.format,
+            **({"csv_dialect": dict(zip(("delimiter", "decimal_point"), csv_dialect(self.path)))}
+               if self.format == "csv" else {}),
             "columns": {k: v for k, v in self.columns.items() if k != v},
             "n_applications": len(idx),
             "n_ok": len(ok),
