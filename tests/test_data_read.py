@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pcsv
@@ -70,7 +72,39 @@ def test_semicolon_and_tab_separated_exports_with_a_decimal_comma_read_the_same_
     for app, reference in zip(apps, plain):
         for col in ("time", "mu", "temperature", "normal_force", "velocity"):
             np.testing.assert_array_equal(getattr(app, col), getattr(reference, col))
-    assert proc.info()["csv_dialect"] == {"delimiter": delimiter, "decimal_point": decimal}
+    assert proc.info()["csv_dialect"] == {"delimiter": delimiter, "decimal_point": decimal, "units_row": None}
+
+
+@pytest.mark.parametrize("units, problem", [
+    (["s", "-", "-", "°C", "N", "m/s"], None),
+    (["[s]", "", "[-]", "[degC]", "[N]", "[m/s]"], None),
+    (["ms", "-", "-", "°C", "N", "m/s"], "column 'time' is in 'ms' by the units row (line 2); the reader expects s"),
+    (["s", "-", "-", "K", "N", "m/s"], "column 'temperature' is in 'K' by the units row (line 2); the reader "
+                                      "expects °C"),
+    (["s", "-", "-", "°C", "kN", "m/s"], "column 'normal_force' is in 'kN'"),
+])
+def test_a_units_row_under_the_header_is_checked_and_skipped(tmp_path, units, problem):
+    import csv
+
+    from modelgen.errors import DataFileError
+
+    source = tmp_path / "plain.csv"
+    synthesize(source, n_applications=2, seed=3, duration=DURATION, rate=RATE, schedule="drags")
+    with open(source, newline="") as fh:
+        header, *rows = list(csv.reader(fh))
+    path = tmp_path / "with_units.csv"
+    with open(path, "w") as fh:
+        fh.write(";".join(header) + "\n" + ";".join(units) + "\n")
+        fh.writelines(";".join(f.replace(".", ",") for f in row) + "\n" for row in rows)
+    if problem:
+        with pytest.raises(DataFileError, match=re.escape(problem)):
+            list(open_procedure(path).applications())
+        return
+    proc = open_procedure(path)
+    for app, reference in zip(proc.applications(), open_procedure(source).applications()):
+        assert app.status == "ok" and app.first_row == reference.first_row
+        np.testing.assert_array_equal(app.mu, reference.mu)
+    assert proc.info()["csv_dialect"]["units_row"] == units
 
 
 def test_sha256_is_of_file_bytes(written):

@@ -216,9 +216,11 @@ synth.help = synth.help.replace("MAX_TOTAL_SAMPLES", f"{MAX_TOTAL_SAMPLES:,}")
 
 
 def _dialect(summary: dict) -> str:
-    """``", ';' separated, decimal comma"`` for a CSV file that is not comma-separated."""
+    """``", ';' separated, decimal comma, units row s - ..."`` for a CSV file that is not plain."""
     d = summary.get("csv_dialect")
-    if not d or (d["delimiter"], d["decimal_point"]) == (",", "."):
+    if not d:
         return ""
-    shown = "tab" if d["delimiter"] == "\t" else repr(d["delimiter"])
-    return f", {shown} separated" + (", decimal comma" if d["decimal_point"] == "," else "")
+    separator = "tab" if d["delimiter"] == "\t" else repr(d["delimiter"])
+    shown = "" if d["delimiter"] == "," else f", {separator} separated"
+    shown += ", decimal comma" if d["decimal_point"] == "," else ""
+    return shown + (f", units row {' '.join(u or '-' for u in d['units_row'])}" if d.get("units_row") else "")

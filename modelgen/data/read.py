@@ -416,6 +416,48 @@ _DECIMAL_COMMA = re.compile(r"^\s*\"?[-+]?\d+,\d+(?:[eE][-+]?\d+)?\"?\s*$")
 _DECIMAL_POINT = re.compile(r"\d\.\d")
 
 
+#: units a CSV units row (a second header line) may give per column, compared without
+#: case, spaces and brackets; anything else is refused rather than read in other units
+CSV_UNITS = {"time": {"s", "sec"}, "application": {"", "-", "1", "#", "no", "nr"}, "mu": {"", "-", "1"},
+             "temperature": {"°c", "degc", "c", "deg c", "grad c", "celsius"}, "normal_force": {"n"},
+             "velocity": {"m/s", "ms^-1", "m s^-1", "m*s^-1"}}
+_UNIT_SHOWN = {"time": "s", "application": "no unit", "mu": "no unit (-)", "temperature": "°C",
+               "normal_force": "N", "velocity": "m/s"}
+_NUMERIC_FIELD = re.compile(r"^\s*\"?[-+]?(\d+([.,]\d*)?|[.,]\d+)([eE][-+]?\d+)?\"?\s*$|^\s*\"?(nan|inf|-inf)\"?\s*$",
+                     re.IGNORECASE)
+
+
+def csv_units_row(path: Path) -> list[str] | None:
+    """The units row of a CSV file (the first line after the header, when it has as many
+    fields as the header, none of them a number and one not empty), field by field; None
+    without one."""
+    delimiter, _ = csv_dialect(path)
+    lines = _head_lines(path)
+    first = next((line for line in lines[1:] if line.strip()), "")
+    fields = [f.strip().strip('"') for f in first.split(delimiter)] if first else []
+    width = len(lines[0].split(delimiter)) if lines else 0
+    if len(fields) == width and any(fields) and not any(_NUMERIC_FIELD.match(f) for f in fields if f):
+        return fields
+    return None
+
+
+def _check_units(path: Path, header: list[str], units: list[str], mapping: dict[str, str]) -> None:
+    for name in COLUMNS:
+        column = mapping[name]
+        if column not in header or header.index(column) >= len(units):
+            continue
+        unit = units[header.index(column)]
+        key = re.sub(r"[\[\]()\s]", "", unit).lower()
+        if key not in {u.replace(" ", "") for u in CSV_UNITS[name]}:
+            raise DataFileError(f"column {column!r} is in {unit!r} by the units row (line 2); the reader expects "
+                                f"{_UNIT_SHOWN[name]}: convert the column or remove the units row", source=str(path))
+
+
+def _head_lines(path: Path) -> list[str]:
+    with open(path, "rb") as fh:
+        return fh.read(1 << 16).decode("utf-8", errors="replace").lstrip("\ufeff").splitlines()
+
+
 def csv_dialect(path: Path) -> tuple[str, str]:
     """``(delimiter, decimal_point)`` of a CSV file, from its header and first data line.
 
@@ -423,13 +465,14 @@ def csv_dialect(path: Path) -> tuple[str, str]:
     most fields; with ``;`` or a tab, numbers written with a decimal comma (``0,41``; a
     spreadsheet in a German or French locale) are read as such when the first data line
     has such a field and none with a decimal point."""
-    with open(path, "rb") as fh:
-        head = fh.read(1 << 16).decode("utf-8", errors="replace").lstrip("\ufeff")
-    lines = head.splitlines()
+    lines = _head_lines(path)
     header = lines[0] if lines else ""
     delimiter = max(CSV_DELIMITERS, key=lambda d: (len(header.split(d)), d == ","))
     decimal = "."
-    first = next((line for line in lines[1:] if line.strip()), "")
+    data = [line for line in lines[1:] if line.strip()]
+    first = data[0] if data else ""
+    if first and not any(_NUMERIC_FIELD.match(f) for f in first.split(delimiter) if f.strip()):
+        first = data[1] if len(data) > 1 else ""          # a units row: judge the decimal by the data
     if delimiter != "," and first:
         fields = first.split(delimiter)
         if any(_DECIMAL_COMMA.match(f) for f in fields) and not any(_DECIMAL_POINT.search(f) for f in fields):
@@ -443,7 +486,8 @@ def _csv_reader(path: Path, include: list[str] | None, types: dict | None):
     delimiter, decimal = csv_dialect(path)
     return pcsv.open_csv(
         path,
-        read_options=pcsv.ReadOptions(block_size=CSV_BLOCK_BYTES),
+        read_options=pcsv.ReadOptions(block_size=CSV_BLOCK_BYTES,
+                                      skip_rows_after_names=1 if csv_units_row(path) is not None else 0),
         parse_options=pcsv.ParseOptions(delimiter=delimiter),
         convert_options=pcsv.ConvertOptions(include_columns=include, column_types=types,
                                             strings_can_be_null=True, decimal_point=decimal),
@@ -486,6 +530,9 @@ def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
     except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
         raise DataFileError(f"not a readable CSV file ({_brief(exc)})", source=str(path)) from None
     _missing(mapping, header, path)
+    units = csv_units_row(path)
+    if units is not None:
+        _check_units(path, header, units, mapping)
     cols = [mapping[n] for n in COLUMNS]
     types = {c: pa.float64() for c in cols}
     types[mapping["application"]] = pa.string()
@@ -708,7 +755,8 @@ class Procedure:
         out = {
             "path": str(self.path),
             "format": self.format,
-            **({"csv_dialect": dict(zip(("delimiter", "decimal_point"), csv_dialect(self.path)))}
+            **({"csv_dialect": {**dict(zip(("delimiter", "decimal_point"), csv_dialect(self.path))),
+                                "units_row": csv_units_row(self.path)}}
                if self.format == "csv" else {}),
             "columns": {k: v for k, v in self.columns.items() if k != v},
             "n_applications": len(idx),
