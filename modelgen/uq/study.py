@@ -142,21 +142,6 @@ def _model_units(model_name: str, params: dict, s) -> dict:
     return scaling.to_model_units(params, 1.0 if s is None else s, law_of(registry.model(model_name)))
 
 
-def _max_real(model_name: str, backend: str, params: dict) -> np.ndarray:
-    """max Re (N,) for law parameters name -> (N,) at default mechanics; NaN where invalid."""
-    n = len(next(iter(params.values())))
-    if n == 0:
-        return np.empty(0)
-    ev = registry.evaluator(model_name, backend)
-    return np.asarray(ev.max_real(params), dtype=np.float64).reshape(n)
-
-
-def _validity_reasons(model_name: str, backend: str, params: dict) -> np.ndarray:
-    ev = registry.evaluator(model_name, backend)
-    _, reason = ev.validity(params)
-    return np.asarray(reason, dtype=object)
-
-
 class _EvaluatorStep:
     """The stability step of a symbolic model: max Re from its generated evaluator."""
 
@@ -164,10 +149,16 @@ class _EvaluatorStep:
         self.name, self.backend = name, backend
 
     def max_real(self, params: dict, applications=None, nominal=None) -> np.ndarray:
-        return _max_real(self.name, self.backend, params)
+        """max Re (N,) for law parameters name -> (N,) at default mechanics; NaN where invalid."""
+        n = len(next(iter(params.values())))
+        if n == 0:
+            return np.empty(0)
+        ev = registry.evaluator(self.name, self.backend)
+        return np.asarray(ev.max_real(params), dtype=np.float64).reshape(n)
 
     def reasons(self, params: dict, applications=None) -> np.ndarray:
-        return _validity_reasons(self.name, self.backend, params)
+        _, reason = registry.evaluator(self.name, self.backend).validity(params)
+        return np.asarray(reason, dtype=object)
 
     def describe(self) -> str:
         return str(getattr(registry.evaluator(self.name, self.backend), "backend", self.backend))
@@ -624,7 +615,7 @@ def _mean_cof(apps, by_model: dict) -> np.ndarray:
 
 
 def _summary(summaries, path, synthetic, procedure, apps, scales, models, options, executor, stages,
-             decomposition=None, steps=None) -> dict:
+             decomposition, steps) -> dict:
     """The summary.json dict."""
     first = next(iter(scales.values()), None)
     comparison = _comparison(summaries, decomposition)
