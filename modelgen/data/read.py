@@ -219,10 +219,15 @@ _TEXT_BOMS = ((b"\xff\xfe\x00\x00", "UTF-32"), (b"\x00\x00\xfe\xff", "UTF-32"),
               (b"\xff\xfe", "UTF-16"), (b"\xfe\xff", "UTF-16"))
 
 
-def _check_csv_text(path: Path) -> None:
-    """A CSV file must be UTF-8 (or ASCII) text: refuse UTF-16/32, NUL bytes, a non-UTF-8 header."""
+def _csv_head(path: Path) -> bytes:
+    """The first 64 KiB of a CSV file: what its text check and its layout are judged by."""
     with open(path, "rb") as fh:
-        head = fh.read(1 << 16)
+        return fh.read(1 << 16)
+
+
+def _check_csv_text(path: Path, head: bytes) -> None:
+    """A CSV file must be UTF-8 (or ASCII) text: refuse UTF-16/32, NUL bytes, a non-UTF-8
+    header (``head``: :func:`_csv_head`)."""
     for bom, name in _TEXT_BOMS:
         if head.startswith(bom):
             raise DataFileError(f"encoded as {name} (byte-order mark); save the CSV as UTF-8 text",
@@ -427,12 +432,9 @@ _NUMERIC_FIELD = re.compile(r"^\s*\"?[-+]?(\d+([.,]\d*)?|[.,]\d+)([eE][-+]?\d+)?
                      re.IGNORECASE)
 
 
-def csv_units_row(path: Path) -> list[str] | None:
-    """The units row of a CSV file (the first line after the header, when it has as many
-    fields as the header, none of them a number and one not empty), field by field; None
-    without one."""
-    delimiter, _ = csv_dialect(path)
-    lines = _head_lines(path)
+def _units_row(lines: list[str], delimiter: str) -> list[str] | None:
+    """The units row (the first line after the header, when it has as many fields as the
+    header, none of them a number and one not empty), field by field; None without one."""
     first = next((line for line in lines[1:] if line.strip()), "")
     fields = [f.strip().strip('"') for f in first.split(delimiter)] if first else []
     width = len(lines[0].split(delimiter)) if lines else 0
@@ -453,19 +455,19 @@ def _check_units(path: Path, header: list[str], units: list[str], mapping: dict[
                                 f"{_UNIT_SHOWN[name]}: convert the column or remove the units row", source=str(path))
 
 
-def _head_lines(path: Path) -> list[str]:
-    with open(path, "rb") as fh:
-        return fh.read(1 << 16).decode("utf-8", errors="replace").lstrip("\ufeff").splitlines()
+def _head_lines(head: bytes) -> list[str]:
+    """The text lines of a file head (:func:`_csv_head`), a UTF-8 byte-order mark dropped."""
+    return head.decode("utf-8", errors="replace").lstrip("\ufeff").splitlines()
 
 
-def csv_dialect(path: Path) -> tuple[str, str]:
-    """``(delimiter, decimal_point)`` of a CSV file, from its header and first data line.
+def _csv_layout(lines: list[str]) -> tuple[str, str, list[str] | None]:
+    """``(delimiter, decimal_point, units row or None)`` of a CSV file from its head lines
+    (:func:`_head_lines`; read once per file open).
 
     The delimiter is the one of :data:`CSV_DELIMITERS` that splits the header into the
     most fields; with ``;`` or a tab, numbers written with a decimal comma (``0,41``; a
     spreadsheet in a German or French locale) are read as such when the first data line
-    has such a field and none with a decimal point."""
-    lines = _head_lines(path)
+    has such a field and none with a decimal point; the units row is :func:`_units_row`."""
     header = lines[0] if lines else ""
     delimiter = max(CSV_DELIMITERS, key=lambda d: (len(header.split(d)), d == ","))
     decimal = "."
@@ -477,24 +479,26 @@ def csv_dialect(path: Path) -> tuple[str, str]:
         fields = first.split(delimiter)
         if any(_DECIMAL_COMMA.match(f) for f in fields) and not any(_DECIMAL_POINT.search(f) for f in fields):
             decimal = ","
-    return delimiter, decimal
+    return delimiter, decimal, _units_row(lines, delimiter)
 
 
-def _csv_reader(path: Path, include: list[str] | None, types: dict | None):
+def _csv_reader(path: Path, layout: tuple[str, str, list[str] | None], include: list[str] | None,
+                types: dict | None):
+    """A pyarrow streaming CSV reader of ``path`` with the file's :func:`_csv_layout`."""
     import pyarrow.csv as pcsv
 
-    delimiter, decimal = csv_dialect(path)
+    delimiter, decimal, units = layout
     return pcsv.open_csv(
         path,
         read_options=pcsv.ReadOptions(block_size=CSV_BLOCK_BYTES,
-                                      skip_rows_after_names=1 if csv_units_row(path) is not None else 0),
+                                      skip_rows_after_names=1 if units is not None else 0),
         parse_options=pcsv.ParseOptions(delimiter=delimiter),
         convert_options=pcsv.ConvertOptions(include_columns=include, column_types=types,
                                             strings_can_be_null=True, decimal_point=decimal),
     )
 
 
-def _csv_text_error(path: Path, cols: list[str], exc: Exception) -> DataFileError:
+def _csv_text_error(path: Path, layout: tuple, cols: list[str], exc: Exception) -> DataFileError:
     """Find which column and row of a CSV file hold text, for the one-line message."""
     import pyarrow as pa
 
@@ -502,13 +506,13 @@ def _csv_text_error(path: Path, cols: list[str], exc: Exception) -> DataFileErro
     suspects = cols
     try:
         if match:
-            header = _csv_reader(path, None, None).schema.names
+            header = _csv_reader(path, layout, None, None).schema.names
             suspects = [header[int(match.group(1))]]
     except (pa.ArrowException, IndexError, UnicodeDecodeError):
         pass
     for col in suspects:
         try:
-            reader = _csv_reader(path, [col], {col: pa.string()})
+            reader = _csv_reader(path, layout, [col], {col: pa.string()})
             row0 = 0
             for batch in reader:
                 _first_text(batch.column(0), path, col, row0)
@@ -524,21 +528,22 @@ def _csv_text_error(path: Path, cols: list[str], exc: Exception) -> DataFileErro
 def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
     import pyarrow as pa
 
-    _check_csv_text(path)
+    head = _csv_head(path)
+    _check_csv_text(path, head)
+    layout = _csv_layout(_head_lines(head))
     try:
-        header = _csv_reader(path, None, None).schema.names
+        header = _csv_reader(path, layout, None, None).schema.names
     except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
         raise DataFileError(f"not a readable CSV file ({_brief(exc)})", source=str(path)) from None
     _missing(mapping, header, path)
-    units = csv_units_row(path)
-    if units is not None:
-        _check_units(path, header, units, mapping)
+    if layout[2] is not None:
+        _check_units(path, header, layout[2], mapping)
     cols = [mapping[n] for n in COLUMNS]
     types = {c: pa.float64() for c in cols}
     types[mapping["application"]] = pa.string()
     n_rows = 0
     try:
-        reader = _csv_reader(path, cols, types)
+        reader = _csv_reader(path, layout, cols, types)
         for batch in reader:
             n_rows += batch.num_rows
             out = {name: _numeric(batch.column(cols.index(mapping[name]))) for name in SIGNALS}
@@ -546,7 +551,7 @@ def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
             yield out
     except pa.ArrowInvalid as exc:
         if "conversion error" in str(exc):
-            raise _csv_text_error(path, cols, exc) from None
+            raise _csv_text_error(path, layout, cols, exc) from None
         raise DataFileError(f"not a readable CSV file ({_brief(exc)})", source=str(path)) from None
     except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
         raise DataFileError(f"not a readable CSV file ({_brief(exc)})", source=str(path)) from None
@@ -752,12 +757,12 @@ class Procedure:
         power = [a.mean_power for a in ok if math.isfinite(a.mean_power)]
         from .reasons import reason_counts
 
+        layout = _csv_layout(_head_lines(_csv_head(self.path))) if self.format == "csv" else None
         out = {
             "path": str(self.path),
             "format": self.format,
-            **({"csv_dialect": {**dict(zip(("delimiter", "decimal_point"), csv_dialect(self.path))),
-                                "units_row": csv_units_row(self.path)}}
-               if self.format == "csv" else {}),
+            **({"csv_dialect": dict(zip(("delimiter", "decimal_point", "units_row"), layout))}
+               if layout else {}),
             "columns": {k: v for k, v in self.columns.items() if k != v},
             "n_applications": len(idx),
             "n_ok": len(ok),
