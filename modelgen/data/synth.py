@@ -722,7 +722,8 @@ def read_artefacts(path) -> dict:
             starts = np.flatnonzero(edges == 1)
             ends = np.flatnonzero(edges == -1)
             for s, e in zip(starts, ends):
-                cuts = [s, *[r for r in first_row if s < r < e], e]
+                inner = first_row[np.searchsorted(first_row, s, "right"):np.searchsorted(first_row, e, "left")]
+                cuts = [s, *inner, e]
                 for a, b in zip(cuts[:-1], cuts[1:]):
                     runs["application"].append(int(app[a]))
                     runs["channel"].append(channel)
