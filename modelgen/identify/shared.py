@@ -41,7 +41,6 @@ def fit_shared(apps, law, fits, options, max_iter: int = 20) -> list:
         return fits
     names = ests[next(iter(ests))].transform_.names
     shared_idx = [names.index(p) for p in law.shared]
-    local_idx = [k for k in range(len(names)) if k not in shared_idx]
     thetas = {i: e.solution_.theta.copy() for i, e in ests.items()}
     shared = np.median(np.array([thetas[i][shared_idx] for i in ests]), axis=0)
     for i in ests:
@@ -54,7 +53,7 @@ def fit_shared(apps, law, fits, options, max_iter: int = 20) -> list:
     parts, cost = total(thetas)
     lam = 1e-3
     for _ in range(max_iter):
-        step = _schur_step(parts, shared_idx, local_idx, lam)
+        step = _schur_step(parts, shared_idx, lam)
         if step is None:
             break
         trial = {i: thetas[i] + step[i] for i in ests}
@@ -68,10 +67,10 @@ def fit_shared(apps, law, fits, options, max_iter: int = 20) -> list:
             lam *= 10
             if lam > 1e8:
                 break
-    return _records(fits, ests, thetas, parts, shared_idx, local_idx, law)
+    return _records(fits, ests, thetas, parts, shared_idx, law)
 
 
-def _schur_step(parts, shared_idx, local_idx, lam):
+def _schur_step(parts, shared_idx, lam):
     k = len(shared_idx)
     S = np.zeros((k, k))
     g = np.zeros(k)
@@ -90,24 +89,22 @@ def _schur_step(parts, shared_idx, local_idx, lam):
         Hss = Js.T @ Js
         S += Hss + lam * np.diag(np.maximum(np.diag(Hss), 1e-12)) - Hsl @ inv_l[:, :k]
         g += gs - Hsl @ inv_l[:, k]
-        local[i] = (inv_l, Hsl)
+        local[i] = (inv_l, others)
     try:
         ds = np.linalg.solve(S, -g)
     except np.linalg.LinAlgError:
         return None
     steps = {}
-    for i, (inv_l, _) in local.items():
+    for i, (inv_l, others) in local.items():
         dl = -inv_l[:, -1] - inv_l[:, :k] @ ds
-        n = parts[i][1].shape[1]
-        step = np.zeros(n)
+        step = np.zeros(parts[i][1].shape[1])
         step[shared_idx] = ds
-        others = [c for c in range(n) if c not in shared_idx]
         step[others] = dl
         steps[i] = step
     return steps
 
 
-def _records(fits, ests, thetas, parts, shared_idx, local_idx, law):
+def _records(fits, ests, thetas, parts, shared_idx, law):
     out = list(fits)
     k = len(shared_idx)
     S = np.zeros((k, k))
