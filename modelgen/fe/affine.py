@@ -104,18 +104,18 @@ def _decompose(tree, matrices) -> tuple[dict, object]:
     raise _NotAffine(f"unexpected {kind!r}", tree)
 
 
-def decompose(tree, matrices, *, source: str, key: str, expression: str, allow_scalar: bool = False) -> dict:
+def decompose(tree, matrices, *, source: str, key: str, expression: str) -> dict:
     """``{matrix name: coefficient tree}`` of an affine expression (see module doc).
 
     ``matrices``: the names that denote matrices. An expression without matrices is
-    refused unless it is the number 0 (no terms) or ``allow_scalar``.
+    refused unless it is the number 0 (no terms).
     """
     try:
         terms, scalar = _decompose(tree, matrices)
     except _NotAffine as refusal:
         raise ModelFileError(f"key {key!r}: not affine in the matrices: {refusal.what} "
                              f"(expression {expression!r})", source=source) from None
-    if scalar is not None and not allow_scalar:
+    if scalar is not None:
         if scalar[0] == "num" and float(scalar[1]) == 0.0:
             return {}
         raise ModelFileError(f"key {key!r}: {expression!r} names no matrix (write a sum of "

@@ -193,8 +193,6 @@ def _reduce(model, snapshots, region, tol, dimension, options, executor, snapsho
     reduced = ReducedEvaluator(model, basis, region)
     basis.seconds = {"snapshots": solved - started, "svd": decomposed - solved,
                      "projection": time.perf_counter() - decomposed}
-    basis.snapshot_eigenvalues = (list(getattr(reuse.basis, "snapshot_eigenvalues", [])) if reuse is not None
-                                  else []) + [r.eigenvalues for r in results]
     return reduced
 
 

@@ -93,9 +93,6 @@ class MatrixMechanicsSpec:
     #: ``[analysis] assumptions``: statements the report shows beside the FE results
     assumptions: tuple[str, ...] = ()
 
-    def matrix_key(self, name: str) -> str:
-        return f"matrices.{name}"
-
 
 # --------------------------------------------------------------------------- detection
 

@@ -127,7 +127,6 @@ class MatrixSystem:
         self._coefficients = self.scalars.compile(trees) if trees else None
         self.n_states = self.law.n_states
         self.size = self.n + (self.n_states + 1 if self.coupled else 0)
-        self.n_finite = None  # 2n + n_states for a regular M; not computed here
 
     # ------------------------------------------------------------------ operating point
 
