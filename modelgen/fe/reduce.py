@@ -83,9 +83,16 @@ class Basis:
         if self.modes is None or not 1 <= int(dimension) <= sigma.size:
             raise UserError(f"dimension={dimension} outside 1..{sigma.size}", source="reduced")
         d = int(dimension)
-        return Basis(self.modes[:, :d], sigma, float(sigma[d] / sigma[0]) if d < sigma.size else 0.0,
-                     float(np.sqrt(np.sum(sigma[d:] ** 2) / np.sum(sigma ** 2))), self.points, self.vectors,
+        return Basis(self.modes[:, :d], sigma, *truncation_errors(sigma, d), self.points, self.vectors,
                      dict(self.seconds), self.modes, self.snapshot_vectors)
+
+
+def truncation_errors(sigma: np.ndarray, d: int) -> tuple[float, float]:
+    """``(σ_{d+1}/σ_1, (Σ_{i>d} σ_i² / Σ σ_i²)^{1/2})`` of keeping ``d`` of the singular
+    values ``sigma`` (descending): the error estimate (0 when nothing is cut) and the
+    discarded energy."""
+    error = float(sigma[d] / sigma[0]) if d < sigma.size else 0.0
+    return error, float(np.sqrt(np.sum(sigma[d:] ** 2) / np.sum(sigma ** 2)))
 
 
 def snapshot_points(parameter_names, defaults, snapshots) -> np.ndarray:
@@ -139,9 +146,7 @@ def pod(vectors: list[np.ndarray], tol: float = 1e-5, dimension: int | None = No
             raise UserError(f"dimension={dimension} outside 1..{sigma.size} (the snapshot vectors' rank bound)",
                             source="reduced")
         d = int(dimension)
-    error = float(sigma[d] / sigma[0]) if d < sigma.size else 0.0
-    energy = float(np.sqrt(np.sum(sigma[d:] ** 2) / np.sum(sigma ** 2)))
-    return U[:, :d], sigma, error, energy, U
+    return U[:, :d], sigma, *truncation_errors(sigma, d), U
 
 
 def reduce(model, snapshots, region=None, *, tol: float = 1e-5, dimension: int | None = None,
