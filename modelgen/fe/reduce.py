@@ -267,21 +267,22 @@ class ReducedEvaluator(MatrixEvaluator):
         import scipy.linalg
 
         op = self.system.operating_point(P)
-        A, singular = self._state_matrices(P, op)
+        c = self.system.coefficients(P, op)
+        M, D, K = self._structural(c)
+        A, singular = self._state_matrices(op, c, (M, D, K))
         ok = np.flatnonzero(op.valid & ~singular)
         if not ok.size:
             return []
+        if self.n_states:  # the first-order eigenvectors, one batched call
+            values, Y = np.linalg.eig(A[ok])
+            return [Y[row, :self.d][:, in_region(values[row], region) & (values[row].imag >= 0)]
+                    for row in range(ok.size)]
         lam_all = self._eigvals(A[ok])
-        M, D, K = self._structural(self.system.coefficients(P, op))
         rng = np.random.default_rng(0)
         out = []
         for row, i in enumerate(ok):
             lam = lam_all[row]
             lam = lam[in_region(lam, region) & (lam.imag >= 0)]
-            if self.n_states:
-                values, Y = np.linalg.eig(A[i])
-                out.append(Y[:self.d, in_region(values, region) & (values.imag >= 0)])
-                continue
             columns = []
             for value in lam:
                 pencil = (value * value) * M[i] + value * D[i] + K[i]
@@ -313,12 +314,14 @@ class ReducedEvaluator(MatrixEvaluator):
         """``(A (N, m, m), valid (N,))``: the first-order matrices of the reduced model."""
         P = self.parameter_array(params)
         op = self.system.operating_point(P)
-        return self._state_matrices(P, op)[0], op.valid
+        return self._state_matrices(op, self.system.coefficients(P, op))[0], op.valid
 
-    def _state_matrices(self, P, op) -> np.ndarray:
-        c = self.system.coefficients(P, op)
-        M, D, K = self._structural(c)
-        N, d, ns = P.shape[1], self.d, self.n_states
+    def _state_matrices(self, op, c: np.ndarray, structural=None) -> tuple[np.ndarray, np.ndarray]:
+        """``(A (N, m, m), singular mass (N,))`` from the term coefficients ``c`` (n_terms, N)
+        at the operating point ``op``; ``structural``: ``(M_r, D_r, K_r)`` of ``c`` when
+        already assembled."""
+        M, D, K = structural if structural is not None else self._structural(c)
+        N, d, ns = c.shape[1], self.d, self.n_states
         if self.system.coupled:
             def rows(key):
                 data, where = self.vector_terms[key]
@@ -372,7 +375,7 @@ class ReducedEvaluator(MatrixEvaluator):
 
     def _chunk(self, P) -> list[np.ndarray]:
         op = self.system.operating_point(P)
-        A, singular = self._state_matrices(P, op)
+        A, singular = self._state_matrices(op, self.system.coefficients(P, op))
         singular = singular & op.valid
         ok = op.valid & ~singular
         lam = np.full((P.shape[1], A.shape[1]), np.nan + 0j)
