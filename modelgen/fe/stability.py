@@ -81,7 +81,8 @@ def _evaluate_map(evaluator, names, xs, ys, params, region, fixed) -> StabilityM
                         tuple(region) if region is not None else (), seconds, fixed)
 
 
-def coefficient_map(evaluator, P: np.ndarray, ranges: dict, points: int, region=None) -> StabilityMap | None:
+def coefficient_map(evaluator, P: np.ndarray, ranges: dict, points: int, region=None,
+                    op=None) -> StabilityMap | None:
     """Max Re over the first ranged parameter (``ranges``: name -> (lo, hi), ``points``
     values; without a range a single column at the sets' value) × the operating friction
     coefficient over the range the study's sets ``P`` (n_params, N) span.
@@ -92,11 +93,11 @@ def coefficient_map(evaluator, P: np.ndarray, ranges: dict, points: int, region=
     coefficient at their own operating parameters (axis "sets by operating mu"; at another
     x the law may settle at another coefficient), each evaluated as it is. Other
     parameters: those of the study set with the median operating coefficient. None when no
-    set is valid.
+    set is valid. ``op``: the operating point of ``P`` when the caller has it.
     """
     system = evaluator.system
     names = list(evaluator.parameter_names)
-    op = system.operating_point(P)
+    op = system.operating_point(P) if op is None else op
     valid = np.flatnonzero(op.valid)
     if not valid.size or points < 1:
         return None

@@ -278,7 +278,7 @@ class FEStability:
         self.report["sets"] = int(n)
         self.report["seconds"] = {"evaluation": time.perf_counter() - started}
         if self.options.map_points and self.reduced is not None:
-            self._stability_map(P)
+            self._stability_map(P, op)
         return values
 
     def _full_solves(self, P: np.ndarray, applications: np.ndarray) -> list[np.ndarray]:
@@ -412,12 +412,12 @@ class FEStability:
 
     # ------------------------------------------------------------------ map
 
-    def _stability_map(self, P: np.ndarray) -> None:
+    def _stability_map(self, P: np.ndarray, op) -> None:
         from .stability import coefficient_map
 
         started = time.perf_counter()
         self.log(f"{self.model.name}: stability map, {self.options.map_points} points per axis")
-        self.map = coefficient_map(self.reduced, P, self.ranges, self.options.map_points, self.region)
+        self.map = coefficient_map(self.reduced, P, self.ranges, self.options.map_points, self.region, op)
         if self.map is not None:
             self.report["stability_map"] = {
                 "axes": [name for name in self.map.names if name],
