@@ -41,12 +41,12 @@ nominal sets, grouped by frequency, with their growth rates.
 from __future__ import annotations
 
 import time
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import UserError
+from ..uq.progress import Stages
 from .cea import CEAOptions
 from .evaluator import SparseEvaluator, max_real_of, resolve_region
 
@@ -159,11 +159,6 @@ def stratified(n: int, lo: float, hi: float, rng: np.random.Generator) -> np.nda
     return lo + (hi - lo) * (rng.permutation(n) + rng.random(n)) / max(n, 1)
 
 
-@contextmanager
-def _silent_stage(name: str, total: int | None = None, unit: str = "task"):
-    yield lambda k=1: None
-
-
 class FEStability:
     """The study's stability step for one matrix model (see module doc)."""
 
@@ -177,7 +172,7 @@ class FEStability:
         self.seed = int(seed)
         self.executor = executor
         self.log = log or (lambda message: None)
-        self.stage = stage or _silent_stage
+        self.stage = stage or Stages(quiet=True).stage
         names = operating_names(model)
         self.fixed = {k: float(v) for k, v in self.options.values.items() if k in names}
         ranges = {k: v for k, v in model.spec.mechanics.ranges.items() if k not in self.fixed}
