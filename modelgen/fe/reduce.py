@@ -460,11 +460,11 @@ def compare(reduced: ReducedEvaluator, full, params, region=None) -> list[dict]:
             gaps = np.full(lam.size, np.inf)
         back = np.abs(inside[:, None] - lam[None, :]).min(axis=1) / scale if lam.size and inside.size \
             else np.full(inside.size, np.inf)
+        re_full, re_reduced = (float(x) for x in max_real_of([lam, inside]))
         out.append({"error": float(gaps.max()) if gaps.size else 0.0, "missing": int((gaps > 1e-3).sum()),
-                    "extra": int((back > 1e-3).sum()), "max_real_full": float(max_real_of([lam])[0]),
-                    "max_real_reduced": float(max_real_of([inside])[0]),
-                    "stable_full": bool(max_real_of([lam])[0] < 0),
-                    "stable_reduced": bool(max_real_of([inside])[0] < 0), "n_full": int(lam.size)})
+                    "extra": int((back > 1e-3).sum()), "max_real_full": re_full, "max_real_reduced": re_reduced,
+                    "stable_full": bool(re_full < 0), "stable_reduced": bool(re_reduced < 0),
+                    "n_full": int(lam.size)})
     return out
 
 
