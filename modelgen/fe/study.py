@@ -257,8 +257,9 @@ class FEStability:
             with self.stage(f"{self.model.name}: reduced eigenvalues (d = {self.reduced.d})", total=n,
                             unit="set") as advance:
                 lam = self.reduced.eigenvalues(full, self.region, progress=advance)
-            self.report["reduced"]["seconds"]["sets"] = time.perf_counter() - at
-            self.report["reduced"]["seconds_per_set"] = (time.perf_counter() - at) / n
+            seconds = time.perf_counter() - at
+            self.report["reduced"]["seconds"]["sets"] = seconds
+            self.report["reduced"]["seconds_per_set"] = seconds / n
         else:
             lam = [np.array([np.nan + 1j * np.nan])] * n
         values = max_real_of(lam)
