@@ -265,9 +265,8 @@ class FEStability:
         values = max_real_of(lam)
         if self.reduced is not None:
             self.report["reduced"]["check"] = self._check(P, values, op, exact)
-        for i, app in enumerate(applications):
-            if int(app) in self.failed:
-                values[i] = np.nan
+        if self.failed:
+            values[np.isin(applications.astype(np.int64), list(self.failed))] = np.nan
         nominal = np.zeros(n, dtype=bool) if nominal is None else np.asarray(nominal, dtype=bool)
         self.report["unstable_modes"] = unstable_modes([lam[i] for i in np.flatnonzero(nominal)],
                                                        applications[nominal])
