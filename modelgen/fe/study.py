@@ -296,10 +296,10 @@ class FEStability:
     def _build_reduced(self, P: np.ndarray, op) -> None:
         """The reduced evaluator over the box the study's sets ``P`` need (module doc)."""
         valid = np.flatnonzero(op.valid)
-        self._snapshots = self._snapshot_points(P, op.mu, valid)
-        self.log(f"{self.model.name}: reduced model from {len(self._snapshots)} full solves")
+        snapshots = self._snapshot_points(P, op.mu, valid)
+        self.log(f"{self.model.name}: reduced model from {len(snapshots)} full solves")
         started = time.perf_counter()
-        self.reduced = self.model.reduced(self._snapshots, self.region, tol=self.options.tol,
+        self.reduced = self.model.reduced(snapshots, self.region, tol=self.options.tol,
                                           dimension=self.options.dimension, options=self.options.cea,
                                           executor=self.executor)
         first = {"dimension": self.reduced.d, "error_estimate": self.reduced.basis.error_estimate,
@@ -371,7 +371,8 @@ class FEStability:
         valid = np.flatnonzero(op.valid)
         finite = valid[np.isfinite(values[valid])]
         names = list(self.full.parameter_names)
-        snapshot_P = self.full.parameter_array({key: [p[key] for p in self._snapshots] for key in self._snapshots[0]})
+        snapshots = self.reduced.basis.points
+        snapshot_P = self.full.parameter_array({key: [p[key] for p in snapshots] for key in snapshots[0]})
         snapshot_mu = self.model.system.operating_point(snapshot_P).mu
         far = _farthest_from(P, finite, snapshot_P, snapshot_mu, names, self.ranges, mu0)
         by_boundary = finite[np.argsort(np.abs(values[finite]), kind="stable")]
