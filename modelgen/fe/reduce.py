@@ -83,9 +83,16 @@ class Basis:
         if self.modes is None or not 1 <= int(dimension) <= sigma.size:
             raise UserError(f"dimension={dimension} outside 1..{sigma.size}", source="reduced")
         d = int(dimension)
-        return Basis(self.modes[:, :d], sigma, float(sigma[d] / sigma[0]) if d < sigma.size else 0.0,
-                     float(np.sqrt(np.sum(sigma[d:] ** 2) / np.sum(sigma ** 2))), self.points, self.vectors,
+        return Basis(self.modes[:, :d], sigma, *truncation_errors(sigma, d), self.points, self.vectors,
                      dict(self.seconds), self.modes, self.snapshot_vectors)
+
+
+def truncation_errors(sigma: np.ndarray, d: int) -> tuple[float, float]:
+    """``(σ_{d+1}/σ_1, (Σ_{i>d} σ_i² / Σ σ_i²)^{1/2})`` of keeping ``d`` of the singular
+    values ``sigma`` (descending): the error estimate (0 when nothing is cut) and the
+    discarded energy."""
+    error = float(sigma[d] / sigma[0]) if d < sigma.size else 0.0
+    return error, float(np.sqrt(np.sum(sigma[d:] ** 2) / np.sum(sigma ** 2)))
 
 
 def snapshot_points(parameter_names, defaults, snapshots) -> np.ndarray:
@@ -139,9 +146,7 @@ def pod(vectors: list[np.ndarray], tol: float = 1e-5, dimension: int | None = No
             raise UserError(f"dimension={dimension} outside 1..{sigma.size} (the snapshot vectors' rank bound)",
                             source="reduced")
         d = int(dimension)
-    error = float(sigma[d] / sigma[0]) if d < sigma.size else 0.0
-    energy = float(np.sqrt(np.sum(sigma[d:] ** 2) / np.sum(sigma ** 2)))
-    return U[:, :d], sigma, error, energy, U
+    return U[:, :d], sigma, *truncation_errors(sigma, d), U
 
 
 def reduce(model, snapshots, region=None, *, tol: float = 1e-5, dimension: int | None = None,
@@ -193,8 +198,6 @@ def _reduce(model, snapshots, region, tol, dimension, options, executor, snapsho
     reduced = ReducedEvaluator(model, basis, region)
     basis.seconds = {"snapshots": solved - started, "svd": decomposed - solved,
                      "projection": time.perf_counter() - decomposed}
-    basis.snapshot_eigenvalues = (list(getattr(reuse.basis, "snapshot_eigenvalues", [])) if reuse is not None
-                                  else []) + [r.eigenvalues for r in results]
     return reduced
 
 
@@ -264,21 +267,22 @@ class ReducedEvaluator(MatrixEvaluator):
         import scipy.linalg
 
         op = self.system.operating_point(P)
-        A, singular = self._state_matrices(P, op)
+        c = self.system.coefficients(P, op)
+        M, D, K = self._structural(c)
+        A, singular = self._state_matrices(op, c, (M, D, K))
         ok = np.flatnonzero(op.valid & ~singular)
         if not ok.size:
             return []
+        if self.n_states:  # the first-order eigenvectors, one batched call
+            values, Y = np.linalg.eig(A[ok])
+            return [Y[row, :self.d][:, in_region(values[row], region) & (values[row].imag >= 0)]
+                    for row in range(ok.size)]
         lam_all = self._eigvals(A[ok])
-        M, D, K = self._structural(self.system.coefficients(P, op))
         rng = np.random.default_rng(0)
         out = []
         for row, i in enumerate(ok):
             lam = lam_all[row]
             lam = lam[in_region(lam, region) & (lam.imag >= 0)]
-            if self.n_states:
-                values, Y = np.linalg.eig(A[i])
-                out.append(Y[:self.d, in_region(values, region) & (values.imag >= 0)])
-                continue
             columns = []
             for value in lam:
                 pencil = (value * value) * M[i] + value * D[i] + K[i]
@@ -310,12 +314,14 @@ class ReducedEvaluator(MatrixEvaluator):
         """``(A (N, m, m), valid (N,))``: the first-order matrices of the reduced model."""
         P = self.parameter_array(params)
         op = self.system.operating_point(P)
-        return self._state_matrices(P, op)[0], op.valid
+        return self._state_matrices(op, self.system.coefficients(P, op))[0], op.valid
 
-    def _state_matrices(self, P, op) -> np.ndarray:
-        c = self.system.coefficients(P, op)
-        M, D, K = self._structural(c)
-        N, d, ns = P.shape[1], self.d, self.n_states
+    def _state_matrices(self, op, c: np.ndarray, structural=None) -> tuple[np.ndarray, np.ndarray]:
+        """``(A (N, m, m), singular mass (N,))`` from the term coefficients ``c`` (n_terms, N)
+        at the operating point ``op``; ``structural``: ``(M_r, D_r, K_r)`` of ``c`` when
+        already assembled."""
+        M, D, K = structural if structural is not None else self._structural(c)
+        N, d, ns = c.shape[1], self.d, self.n_states
         if self.system.coupled:
             def rows(key):
                 data, where = self.vector_terms[key]
@@ -369,7 +375,7 @@ class ReducedEvaluator(MatrixEvaluator):
 
     def _chunk(self, P) -> list[np.ndarray]:
         op = self.system.operating_point(P)
-        A, singular = self._state_matrices(P, op)
+        A, singular = self._state_matrices(op, self.system.coefficients(P, op))
         singular = singular & op.valid
         ok = op.valid & ~singular
         lam = np.full((P.shape[1], A.shape[1]), np.nan + 0j)
@@ -454,11 +460,11 @@ def compare(reduced: ReducedEvaluator, full, params, region=None) -> list[dict]:
             gaps = np.full(lam.size, np.inf)
         back = np.abs(inside[:, None] - lam[None, :]).min(axis=1) / scale if lam.size and inside.size \
             else np.full(inside.size, np.inf)
+        re_full, re_reduced = (float(x) for x in max_real_of([lam, inside]))
         out.append({"error": float(gaps.max()) if gaps.size else 0.0, "missing": int((gaps > 1e-3).sum()),
-                    "extra": int((back > 1e-3).sum()), "max_real_full": float(max_real_of([lam])[0]),
-                    "max_real_reduced": float(max_real_of([inside])[0]),
-                    "stable_full": bool(max_real_of([lam])[0] < 0),
-                    "stable_reduced": bool(max_real_of([inside])[0] < 0), "n_full": int(lam.size)})
+                    "extra": int((back > 1e-3).sum()), "max_real_full": re_full, "max_real_reduced": re_reduced,
+                    "stable_full": bool(re_full < 0), "stable_reduced": bool(re_reduced < 0),
+                    "n_full": int(lam.size)})
     return out
 
 

@@ -41,12 +41,12 @@ nominal sets, grouped by frequency, with their growth rates.
 from __future__ import annotations
 
 import time
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import UserError
+from ..uq.progress import Stages
 from .cea import CEAOptions
 from .evaluator import SparseEvaluator, max_real_of, resolve_region
 
@@ -159,11 +159,6 @@ def stratified(n: int, lo: float, hi: float, rng: np.random.Generator) -> np.nda
     return lo + (hi - lo) * (rng.permutation(n) + rng.random(n)) / max(n, 1)
 
 
-@contextmanager
-def _silent_stage(name: str, total: int | None = None, unit: str = "task"):
-    yield lambda k=1: None
-
-
 class FEStability:
     """The study's stability step for one matrix model (see module doc)."""
 
@@ -177,7 +172,7 @@ class FEStability:
         self.seed = int(seed)
         self.executor = executor
         self.log = log or (lambda message: None)
-        self.stage = stage or _silent_stage
+        self.stage = stage or Stages(quiet=True).stage
         names = operating_names(model)
         self.fixed = {k: float(v) for k, v in self.options.values.items() if k in names}
         ranges = {k: v for k, v in model.spec.mechanics.ranges.items() if k not in self.fixed}
@@ -262,23 +257,23 @@ class FEStability:
             with self.stage(f"{self.model.name}: reduced eigenvalues (d = {self.reduced.d})", total=n,
                             unit="set") as advance:
                 lam = self.reduced.eigenvalues(full, self.region, progress=advance)
-            self.report["reduced"]["seconds"]["sets"] = time.perf_counter() - at
-            self.report["reduced"]["seconds_per_set"] = (time.perf_counter() - at) / n
+            seconds = time.perf_counter() - at
+            self.report["reduced"]["seconds"]["sets"] = seconds
+            self.report["reduced"]["seconds_per_set"] = seconds / n
         else:
             lam = [np.array([np.nan + 1j * np.nan])] * n
         values = max_real_of(lam)
         if self.reduced is not None:
             self.report["reduced"]["check"] = self._check(P, values, op, exact)
-        for i, app in enumerate(applications):
-            if int(app) in self.failed:
-                values[i] = np.nan
+        if self.failed:
+            values[np.isin(applications.astype(np.int64), list(self.failed))] = np.nan
         nominal = np.zeros(n, dtype=bool) if nominal is None else np.asarray(nominal, dtype=bool)
         self.report["unstable_modes"] = unstable_modes([lam[i] for i in np.flatnonzero(nominal)],
                                                        applications[nominal])
         self.report["sets"] = int(n)
         self.report["seconds"] = {"evaluation": time.perf_counter() - started}
         if self.options.map_points and self.reduced is not None:
-            self._stability_map(P)
+            self._stability_map(P, op)
         return values
 
     def _full_solves(self, P: np.ndarray, applications: np.ndarray) -> list[np.ndarray]:
@@ -301,10 +296,10 @@ class FEStability:
     def _build_reduced(self, P: np.ndarray, op) -> None:
         """The reduced evaluator over the box the study's sets ``P`` need (module doc)."""
         valid = np.flatnonzero(op.valid)
-        self._snapshots = self._snapshot_points(P, op.mu, valid)
-        self.log(f"{self.model.name}: reduced model from {len(self._snapshots)} full solves")
+        snapshots = self._snapshot_points(P, op.mu, valid)
+        self.log(f"{self.model.name}: reduced model from {len(snapshots)} full solves")
         started = time.perf_counter()
-        self.reduced = self.model.reduced(self._snapshots, self.region, tol=self.options.tol,
+        self.reduced = self.model.reduced(snapshots, self.region, tol=self.options.tol,
                                           dimension=self.options.dimension, options=self.options.cea,
                                           executor=self.executor)
         first = {"dimension": self.reduced.d, "error_estimate": self.reduced.basis.error_estimate,
@@ -376,7 +371,8 @@ class FEStability:
         valid = np.flatnonzero(op.valid)
         finite = valid[np.isfinite(values[valid])]
         names = list(self.full.parameter_names)
-        snapshot_P = self.full.parameter_array({key: [p[key] for p in self._snapshots] for key in self._snapshots[0]})
+        snapshots = self.reduced.basis.points
+        snapshot_P = self.full.parameter_array({key: [p[key] for p in snapshots] for key in snapshots[0]})
         snapshot_mu = self.model.system.operating_point(snapshot_P).mu
         far = _farthest_from(P, finite, snapshot_P, snapshot_mu, names, self.ranges, mu0)
         by_boundary = finite[np.argsort(np.abs(values[finite]), kind="stable")]
@@ -412,12 +408,12 @@ class FEStability:
 
     # ------------------------------------------------------------------ map
 
-    def _stability_map(self, P: np.ndarray) -> None:
+    def _stability_map(self, P: np.ndarray, op) -> None:
         from .stability import coefficient_map
 
         started = time.perf_counter()
         self.log(f"{self.model.name}: stability map, {self.options.map_points} points per axis")
-        self.map = coefficient_map(self.reduced, P, self.ranges, self.options.map_points, self.region)
+        self.map = coefficient_map(self.reduced, P, self.ranges, self.options.map_points, self.region, op)
         if self.map is not None:
             self.report["stability_map"] = {
                 "axes": [name for name in self.map.names if name],
