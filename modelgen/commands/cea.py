@@ -1,17 +1,25 @@
-"""``modelgen cea MODEL [--set NAME=VALUE ...] [--region RE_LO RE_HI IM_LO IM_HI] [--per-shift K] [--max-shifts N]``.
+"""``modelgen cea MODEL [--set NAME=VALUE ...] [--region RE_LO RE_HI IM_LO IM_HI] [--per-shift K] [--max-shifts N]
+[--format table|csv|json]``.
 
 Complex eigenvalue analysis of a matrix model at one parameter set: every eigenvalue in
-the region with its frequency and damping ratio, the shifts used and the coverage.
+the region with its frequency, damping ratio, backward error, accuracy and verdict
+(stable, marginal, flutter, divergence), the shifts used and the coverage. ``table``
+(default) is for reading; ``csv`` and ``json`` carry every float at full precision
+(``repr``: the shortest string that reads back to the same double).
 """
 
 from __future__ import annotations
 
+import json
 import math
 
 import click
 
 from ..errors import UserError
 from .options import CEA_MAX_SHIFTS, CEA_PER_SHIFT, parse_assignments
+
+FORMATS = ("table", "csv", "json")
+COLUMNS = ("re", "im", "frequency_hz", "damping_ratio", "backward_error", "tolerance", "verdict")
 
 
 @click.command("cea")
@@ -23,7 +31,9 @@ from .options import CEA_MAX_SHIFTS, CEA_PER_SHIFT, parse_assignments
               help="Eigenvalues requested per shift (k); raise it for a region crowded with eigenvalues.")
 @click.option("--max-shifts", type=CEA_MAX_SHIFTS, default=40, show_default=True,
               help="Shift budget (factorizations) before the cover is declared incomplete.")
-def command(model, assignments, region, per_shift, max_shifts):
+@click.option("--format", "fmt", type=click.Choice(FORMATS), default="table", show_default=True,
+              help="table: for reading; csv, json: every float at full precision.")
+def command(model, assignments, region, per_shift, max_shifts, fmt):
     """Eigenvalues of the matrix model MODEL (a .toml path) in a region of the complex plane."""
     from ..model import load_model
 
@@ -32,21 +42,56 @@ def command(model, assignments, region, per_shift, max_shifts):
         raise UserError("cea analyses matrix models (mechanics kind = \"matrices\"); use the Python API "
                         "for symbolic models", source=model)
     from ..fe.cea import CEAOptions
+    from ..fe.stability import classify, verdict
 
     options = CEAOptions(per_shift=per_shift, max_shifts=max_shifts, max_per_shift=max(200, per_shift))
     result = loaded.evaluator("sparse", options).solve(parse_assignments(assignments), region)[0]
     if result.method == "invalid":
         raise UserError(f"invalid parameter set: {result.reason}", source=model)
-    click.echo(f"{loaded.name}: {result.eigenvalues.size} eigenvalues in the region "
-               f"({result.method}, {result.factorizations} factorizations, {result.solves} solves, "
-               f"{result.seconds:.2f} s, coverage {100 * result.coverage:.1f} %"
-               f"{'' if result.complete else ', INCOMPLETE'})")
-    click.echo(f"{'Re (1/s)':>14} {'Im (rad/s)':>14} {'f (Hz)':>11} {'damping':>10} {'residual':>9}")
-    for lam, eta in zip(result.eigenvalues, result.residuals):
-        damping = -lam.real / abs(lam) if lam != 0 else math.nan
-        click.echo(f"{lam.real:14.6f} {lam.imag:14.4f} {abs(lam.imag) / (2 * math.pi):11.3f} {damping:10.2e} "
-                   f"{eta:9.1e}")
+    kinds = classify(result.eigenvalues, result.tolerances)
+    rows = [_row(lam, eta, tol, kind) for lam, eta, tol, kind in
+            zip(result.eigenvalues, result.residuals, result.tolerances, kinds)]
+    overall = verdict(result.eigenvalues, result.tolerances) if result.complete else "unknown (cover incomplete)"
+    counts = {kind: int(sum(k == kind for k in kinds)) for kind in ("stable", "marginal", "flutter", "divergence")}
+    if fmt == "json":
+        click.echo(json.dumps({"model": loaded.name, "verdict": overall, "complete": bool(result.complete),
+                               "coverage": result.coverage, "method": result.method,
+                               "factorizations": result.factorizations, "solves": result.solves,
+                               "seconds": result.seconds, "counts": counts,
+                               "eigenvalues": rows}, allow_nan=True))
+    elif fmt == "csv":
+        click.echo(",".join(COLUMNS))
+        for row in rows:
+            click.echo(",".join(_text(row[key]) for key in COLUMNS))
+    else:
+        _table(loaded.name, result, rows, counts, overall)
     if not result.complete:
         click.echo(f"the region is not covered ({100 * result.coverage:.1f} %): eigenvalues may be missing; raise "
                    f"--per-shift (now {per_shift}) or --max-shifts (now {max_shifts}), or narrow the region", err=True)
         raise click.exceptions.Exit(1)
+
+
+def _row(lam: complex, eta: float, tol: float, kind: str) -> dict:
+    damping = -lam.real / abs(lam) if lam != 0 else math.nan
+    return {"re": float(lam.real), "im": float(lam.imag), "frequency_hz": abs(float(lam.imag)) / (2 * math.pi),
+            "damping_ratio": float(damping), "backward_error": float(eta), "tolerance": float(tol),
+            "verdict": str(kind)}
+
+
+def _text(value) -> str:
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def _table(name: str, result, rows: list[dict], counts: dict, overall: str) -> None:
+    click.echo(f"{name}: {result.eigenvalues.size} eigenvalues in the region "
+               f"({result.method}, {result.factorizations} factorizations, {result.solves} solves, "
+               f"{result.seconds:.2f} s, coverage {100 * result.coverage:.1f} %"
+               f"{'' if result.complete else ', INCOMPLETE'})")
+    click.echo(f"verdict: {overall} ({counts['flutter']} flutter, {counts['divergence']} divergence (real λ > 0), "
+               f"{counts['marginal']} marginal (|Re λ| within its accuracy), {counts['stable']} stable)")
+    click.echo(f"{'Re (1/s)':>16} {'Im (rad/s)':>16} {'f (Hz)':>12} {'damping':>10} {'residual':>9} "
+               f"{'accuracy':>9}  verdict")
+    for row in rows:
+        click.echo(f"{row['re']:16.9g} {row['im']:16.9g} {row['frequency_hz']:12.6g} {row['damping_ratio']:10.2e} "
+                   f"{row['backward_error']:9.1e} {row['tolerance']:9.1e}  {row['verdict']}")
+    click.echo("(--format csv or json: every value at full precision)")

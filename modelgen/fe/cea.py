@@ -26,17 +26,42 @@ with twice as many eigenvalues instead. Work is bounded by ``max_shifts`` and
 ``max_per_shift``; an incomplete cover is reported (``complete`` False, ``coverage`` the
 covered area fraction), never hidden.
 
+**Equilibration.** Before any solve the QEP is scaled by a diagonal congruence
+``M -> S M S``, ``D -> S D S``, ``K -> S K S`` (:func:`equilibration`): ``s_i =
+(|K_ii| + γ|D_ii| + γ²|M_ii|)^{-1/2}`` with ``γ² = median(|K_ii| / |M_ii|)``, and for a row
+with a zero diagonal ``s_i = 1 / max_j W_ij s_j`` (``W = |K| + γ|D| + γ²|M|``); the
+eigenvalue is scaled too, ``λ = γ μ`` (Fan, Lin and Van Dooren 2004), so the QEP solved in
+μ has ``γ²SMS``, ``γSDS``, ``SKS`` (a well-scaled linearisation for QZ and Arnoldi). A change of
+units of the DOFs (``x -> T x``, T diagonal: M -> T M T, ...) gives the same scaled problem,
+so the shifts, the Krylov iterations, every acceptance test and every tolerance are the
+same: the eigenvalues and their count do not depend on the units of the DOFs.
+
 **Filters.** Infinite eigenvalues (``θ`` = 0; singular M) never enter: they are not the
 largest ``θ`` and they fall outside any finite region. Every returned pair is checked
-by its backward error for the QEP (Tisseur 2000)
+by its backward error for the scaled QEP (Tisseur 2000)
 ``η = ‖P(λ)x‖ / ((|λ|²‖M‖ + |λ|‖D‖ + ‖K‖) ‖x‖)`` (Frobenius matrix norms, 2-norm
 vectors; x the better of the two blocks of z); pairs with ``η > residual_tol`` (default
-1e-8) are dropped as spurious and counted. An eigenvalue found by several shifts is kept
-once (the copy with the smallest η; within a cluster closer than 1e-7 relative, as many
-copies as a single shift found).
+1e-8) are dropped as spurious and counted. A pair near the real axis is **real** when the
+real vector of its phase-normalised eigenvector with ``Re λ`` passes the same test (its
+imaginary part is round-off: a real eigenvalue is kept once, never mirrored, never
+dropped). An eigenvalue found twice (by several shifts, or twice by one shift) is kept
+once: copies are the same eigenpair when their eigenvalues agree within 1e-6 relative and
+their eigenvectors are parallel; within such a cluster every eigenvector independent of
+those kept survives (a true multiple eigenvalue keeps its copies). A shift whose own
+answer holds a copy trusts only the disc up to that copy.
 
-Small problems (linearisation of size ``<= dense_below``) are solved densely (QZ, all
-eigenvalues), with the same region and residual filters.
+**Tolerances and verdicts.** Each eigenvalue gets an absolute accuracy ``τ = 10 κ(λ)
+max(η, 1e-15)`` from its backward error and its condition number ``κ(λ) = (|λ|²‖M‖ +
+|λ|‖D‖ + ‖K‖) ‖x‖ ‖y‖ / |y^H P'(λ) x|`` (y the left eigenvector, by inverse iteration on
+``P(λ)^H``; on the sparse path computed where ``|Re λ|`` is within ``10⁸ η |λ|`` -- the
+modes whose sign could be in doubt -- else taken as ``|λ|``; on the dense path for all).
+A mode with ``|Re λ| <= τ`` is *marginal*: its sign is not known and it is never called
+unstable (:func:`modelgen.fe.stability.classify`).
+
+A shift that is exactly an eigenvalue (``P(σ)`` singular) is moved by 1e-7 of the
+region's size and solved there. Small problems (linearisation of size ``<= dense_below``)
+are solved densely (QZ of the scaled companion pencil, all eigenvalues), with the same
+region, residual, realness and tolerance rules.
 """
 
 from __future__ import annotations
@@ -53,7 +78,16 @@ import scipy.sparse.linalg as sla
 from ..errors import UserError
 from . import coverage
 
-CLUSTER_TOLERANCE = 1e-7
+#: eigenvalues closer than this (relative) may be copies of one eigenpair (see _merge)
+CLUSTER_TOLERANCE = 1e-6
+#: a vector independent of the kept ones of a cluster leaves their span by more than this
+INDEPENDENT = 1e-2
+#: safety factor of the eigenvalue accuracy tau = SAFETY * kappa * eta
+SAFETY = 10.0
+#: backward error floor (rounding of the assembly and of the scaling)
+ETA_FLOOR = 1e-15
+#: condition numbers are computed where |Re λ| <= CANDIDATE * eta * |λ|
+CANDIDATE = 1e8
 
 
 @dataclass(frozen=True)
@@ -97,12 +131,13 @@ class CEAResult:
     """Eigenvalues of one parameter set in the region, with what it took to find them.
 
     ``eigenvalues`` complex (m,), descending real part; ``vectors`` (n, m) unit 2-norm
-    eigenvectors of the QEP (only when requested); ``residuals`` (m,) backward errors;
-    ``shifts`` complex (s,), ``radii`` (s,) trusted-disc radii (0: ARPACK did not
-    converge there); ``coverage`` area fraction of the region covered; ``complete`` the
-    exact cover test; ``rejected`` pairs dropped by the residual filter; ``found``
-    (n, f) every accepted eigenvector in the trusted discs with ``Im λ >= 0``, inside the
-    region or not (only with vectors; the snapshots of the reduction).
+    eigenvectors of the QEP (only when requested); ``residuals`` (m,) backward errors of
+    the equilibrated QEP; ``tolerances`` (m,) absolute accuracy of each eigenvalue (1/s;
+    |Re λ| <= it: marginal); ``shifts`` complex (s,), ``radii`` (s,) trusted-disc radii
+    (0: ARPACK did not converge there); ``coverage`` area fraction of the region covered;
+    ``complete`` the exact cover test; ``rejected`` pairs dropped by the residual filter;
+    ``found`` (n, f) every accepted eigenvector in the trusted discs with ``Im λ >= 0``,
+    inside the region or not (only with vectors; the snapshots of the reduction).
     """
 
     eigenvalues: np.ndarray
@@ -119,6 +154,11 @@ class CEAResult:
     seconds: float = 0.0
     method: str = "arnoldi"
     reason: str = ""
+    tolerances: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.tolerances is None:
+            self.tolerances = np.zeros(np.shape(self.eigenvalues))
 
 
 def upper_cover(region) -> tuple[float, float, float, float]:
@@ -133,20 +173,51 @@ def upper_cover(region) -> tuple[float, float, float, float]:
 
 
 def in_region(lam: np.ndarray, region) -> np.ndarray:
+    """``re_lo < Re λ < re_hi`` and ``im_lo <= Im λ <= im_hi`` (bool mask): the Im bounds are
+    closed, so a region from ``Im = 0`` holds the real eigenvalues (0 Hz: static divergence)."""
     re_lo, re_hi, im_lo, im_hi = region
-    return (lam.real > re_lo) & (lam.real < re_hi) & (lam.imag > im_lo) & (lam.imag < im_hi)
+    return (lam.real > re_lo) & (lam.real < re_hi) & (lam.imag >= im_lo) & (lam.imag <= im_hi)
 
 
 def _in_cover(lam: np.ndarray, rect) -> np.ndarray:
-    """Like :func:`in_region` for the upper cover, with the lower Im bound closed (real eigenvalues)."""
+    """Like :func:`in_region` for the upper cover, with slack (real eigenvalues' round-off)."""
     re_lo, re_hi, im_lo, im_hi = rect
-    slack = 1e-12 * np.maximum(np.abs(lam), 1.0)
-    return (lam.real > re_lo) & (lam.real < re_hi) & (lam.imag >= im_lo - slack) & (lam.imag < im_hi)
+    slack = 1e-8 * np.maximum(np.abs(lam), 1e-300)
+    return (lam.real > re_lo) & (lam.real < re_hi) & (lam.imag >= im_lo - slack) & (lam.imag <= im_hi + slack)
 
 
 def sort_descending(lam: np.ndarray) -> np.ndarray:
     """Order of ``lam`` by descending real part, then descending imaginary part."""
     return np.lexsort((-lam.imag, -lam.real))
+
+
+def equilibration(M, D, K) -> tuple[np.ndarray, float]:
+    """The diagonal congruence scaling ``s`` (n,) of the QEP and the eigenvalue scale ``γ``
+    (1/s; module doc): ``S M S`` with ``S = diag(s)`` is the same for every choice of units
+    of the DOFs."""
+    M, D, K = (sp.csr_matrix(X) for X in (M, D, K))
+    dm, dd, dk = (np.abs(X.diagonal()) for X in (M, D, K))
+    both = (dm > 0) & (dk > 0)
+    gamma = float(np.sqrt(np.median(dk[both] / dm[both]))) if both.any() else 1.0
+    if not np.isfinite(gamma) or gamma <= 0:
+        gamma = 1.0
+    with np.errstate(all="ignore"):
+        w = dk + gamma * dd + gamma * gamma * dm
+        s = np.where((w > 0) & np.isfinite(w), 1.0 / np.sqrt(w), 0.0)
+    rest = np.flatnonzero(s == 0)
+    if rest.size:
+        W = (abs(K) + gamma * abs(D) + (gamma * gamma) * abs(M)).tocsr()
+        W = (W + W.T).tocsr()
+        for _ in range(3):  # rows whose neighbours are scaled only after them: a few passes
+            reach = W[rest] @ sp.diags(s)
+            top = np.asarray(reach.max(axis=1).toarray()).reshape(-1)
+            with np.errstate(all="ignore"):
+                s[rest] = np.where(top > 0, 1.0 / top, 0.0)
+            rest = rest[s[rest] == 0]
+            if not rest.size:
+                break
+        s[rest] = 1.0
+    return s, gamma
 
 
 class _Pencil:
@@ -178,13 +249,17 @@ class _Pencil:
         data = (sigma * sigma) * m + sigma * d + k
         return sp.csc_matrix((data, self.pattern.indices, self.pattern.indptr), shape=self.pattern.shape)
 
+    def weight(self, lam: np.ndarray) -> np.ndarray:
+        """``|λ|²‖M‖ + |λ|‖D‖ + ‖K‖`` (Frobenius norms)."""
+        nm, nd, nk = self.norms
+        return np.abs(lam) ** 2 * nm + np.abs(lam) * nd + nk
+
     def residuals(self, lam: np.ndarray, X: np.ndarray) -> np.ndarray:
         """Backward errors η of the pairs (lam[j], X[:, j])."""
         if lam.size == 0:
             return np.empty(0)
         R = (self.M @ X) * lam ** 2 + (self.D @ X) * lam + self.K @ X
-        nm, nd, nk = self.norms
-        scale = (np.abs(lam) ** 2 * nm + np.abs(lam) * nd + nk) * np.linalg.norm(X, axis=0)
+        scale = self.weight(lam) * np.linalg.norm(X, axis=0)
         with np.errstate(all="ignore"):
             return np.linalg.norm(R, axis=0) / scale
 
@@ -205,14 +280,50 @@ def solve_region(M, D, K, region, options: CEAOptions | None = None, vectors: bo
     """Every eigenvalue of the QEP in ``region`` (see module doc); ``vectors``: keep eigenvectors."""
     options = options or CEAOptions()
     started = time.perf_counter()
-    pencil = _Pencil(M, D, K)
+    region = tuple(float(v) for v in region)
+    s, gamma = equilibration(M, D, K)
+    S = sp.diags(s)
+    # λ = γ μ: the scaled QEP in μ has |K̂_ii| + |D̂_ii| + |M̂_ii| = 1 (well-scaled linearisation)
+    pencil = _Pencil(*(c * (S @ sp.csr_matrix(X) @ S) for c, X in ((gamma * gamma, M), (gamma, D), (1.0, K))))
+    _check_regular(pencil)
+    scaled_region = tuple(v / gamma for v in region)
     with blas_threads(options.blas_threads):
         if 2 * pencil.n <= options.dense_below:
-            result = _dense(pencil, region, options, vectors)
+            result = _dense(pencil, scaled_region, options)
         else:
-            result = _arnoldi(pencil, region, options, vectors)
+            result = _arnoldi(pencil, scaled_region, options)
+        lam, X = result.eigenvalues, result.vectors
+        result.tolerances = gamma * tolerances(pencil, lam, X, result.residuals, every=result.method == "dense")
+    result.eigenvalues = gamma * lam
+    result.shifts = gamma * result.shifts
+    result.radii = gamma * result.radii
+    keep = in_region(result.eigenvalues, region)   # the scaling's rounding at the region's edges
+    if not keep.all():
+        result.eigenvalues, result.residuals, result.tolerances = (a[keep] for a in (
+            result.eigenvalues, result.residuals, result.tolerances))
+        X = X[:, keep]
+    result.vectors = _unit(s[:, None] * X) if vectors else None
+    result.found = _unit(s[:, None] * result.found) if vectors and result.found is not None else None
     result.seconds = time.perf_counter() - started
     return result
+
+
+def _unit(X: np.ndarray) -> np.ndarray:
+    return X / np.maximum(np.linalg.norm(X, axis=0), 1e-300)
+
+
+def _check_regular(pencil: _Pencil) -> None:
+    """A DOF with no mass, damping or stiffness makes ``P(λ)`` singular for every λ: one line."""
+    touched = np.zeros(pencil.n, dtype=bool)
+    for X in (pencil.M, pencil.D, pencil.K):
+        coo = X.tocoo()
+        nonzero = coo.data != 0
+        touched[coo.row[nonzero]] = True
+        touched[coo.col[nonzero]] = True
+    if not touched.all():
+        free = np.flatnonzero(~touched)
+        raise UserError(f"DOF {free[0]} (0-based{f', and {free.size - 1} more' if free.size > 1 else ''}) has no "
+                        "mass, damping or stiffness: the QEP is singular (an unconnected DOF)", source="matrices")
 
 
 def blas_threads(limit):
@@ -222,6 +333,56 @@ def blas_threads(limit):
     from threadpoolctl import threadpool_limits
 
     return threadpool_limits(limits=int(limit), user_api="blas")
+
+
+# --------------------------------------------------------------------------- accuracy
+
+
+def tolerances(pencil: _Pencil, lam: np.ndarray, X: np.ndarray, eta: np.ndarray, every: bool = False) -> np.ndarray:
+    """Absolute accuracy (m,) of each eigenvalue (module doc): ``SAFETY * κ(λ) * max(η, ETA_FLOOR)``;
+    ``every``: the condition number of every eigenvalue (small problems), not only candidates."""
+    if lam.size == 0:
+        return np.empty(0)
+    eta = np.maximum(np.nan_to_num(eta, nan=1.0), ETA_FLOOR)
+    kappa = np.abs(lam).astype(float)
+    candidates = np.arange(lam.size) if every else \
+        np.flatnonzero(np.abs(lam.real) <= CANDIDATE * eta * np.maximum(np.abs(lam), 1e-300))
+    done: dict = {}
+    for i in candidates:
+        key = complex(lam[i].real, abs(lam[i].imag))   # a conjugate pair has one condition number
+        if key not in done:
+            done[key] = _condition(pencil, lam[i], X[:, i])
+        kappa[i] = max(done[key], kappa[i]) if np.isfinite(done[key]) else np.inf
+    return SAFETY * kappa * eta
+
+
+def _condition(pencil: _Pencil, lam: complex, x: np.ndarray) -> float:
+    """Absolute condition number of the simple eigenvalue ``lam`` with right vector ``x``."""
+    n = pencil.n
+    P = pencil.at(lam)
+    rng = np.random.default_rng(1)
+    b = rng.standard_normal(n) + 1j * rng.standard_normal(n)
+    try:
+        if n <= 2000:
+            lu = scipy.linalg.lu_factor(P.toarray(), check_finite=False)
+            solve = lambda v: scipy.linalg.lu_solve(lu, v, trans=2, check_finite=False)  # noqa: E731
+        else:
+            lu_sparse = sla.splu(P.tocsc())
+            solve = lambda v: lu_sparse.solve(v, trans="H")  # noqa: E731
+        y = b
+        with np.errstate(all="ignore"):
+            for _ in range(2):
+                y = solve(y)
+                y = y / np.linalg.norm(y)
+    except (RuntimeError, ValueError, np.linalg.LinAlgError):
+        return np.inf
+    if not np.all(np.isfinite(y)):
+        return np.inf
+    derivative = (2 * lam) * (pencil.M @ x) + pencil.D @ x
+    denominator = abs(np.vdot(y, derivative))
+    weight = float(pencil.weight(np.array([lam]))[0])
+    with np.errstate(all="ignore"):
+        return float(weight * np.linalg.norm(x) / denominator) if denominator > 0 else np.inf
 
 
 # --------------------------------------------------------------------------- dense path
@@ -240,7 +401,7 @@ def finite_pencil_eigenvalues(alpha: np.ndarray, beta: np.ndarray) -> np.ndarray
     return np.abs(beta) > 1e-13 * np.abs(alpha)
 
 
-def _dense(pencil: _Pencil, region, options: CEAOptions, vectors: bool) -> CEAResult:
+def _dense(pencil: _Pencil, region, options: CEAOptions) -> CEAResult:
     A, B = companion(*(X.toarray() for X in (pencil.M, pencil.D, pencil.K)))
     alpha_beta, Z = scipy.linalg.eig(A, B, homogeneous_eigvals=True)
     alpha, beta = alpha_beta
@@ -248,13 +409,16 @@ def _dense(pencil: _Pencil, region, options: CEAOptions, vectors: bool) -> CEARe
     with np.errstate(all="ignore"):
         lam = np.where(finite, alpha / np.where(finite, beta, 1.0), np.inf)
     keep = finite & _in_cover(np.where(finite, lam, 0), upper_cover(region))
+    keep |= finite & _in_cover(np.where(finite, np.conj(lam), 0), upper_cover(region))
     lam, Z = lam[keep], Z[:, keep]
     X, eta = _best_block(pencil, lam, Z)
     good = eta <= options.residual_tol
-    found = X[:, good & (lam.imag >= 0)] if vectors else None
-    lam, X, eta = _mirror(lam[good], X[:, good], eta[good], region)
+    lam, X, eta = _realified(pencil, lam[good], X[:, good], eta[good], options.residual_tol)
+    lam, X, eta, _ = _merge([(lam, X, eta)])
+    found = X[:, lam.imag >= 0]
+    lam, X, eta = _mirror(lam, X, eta, region)
     order = sort_descending(lam)
-    return CEAResult(lam[order], eta[order], X[:, order] if vectors else None, found,
+    return CEAResult(lam[order], eta[order], X[:, order], found,
                      method="dense", rejected=int((~good).sum()), factorizations=0, solves=0)
 
 
@@ -273,13 +437,52 @@ def _best_block(pencil: _Pencil, lam: np.ndarray, Z: np.ndarray) -> tuple[np.nda
     return X, np.nan_to_num(eta, nan=np.inf)
 
 
+def _realified(pencil: _Pencil, lam, X, eta, residual_tol):
+    """Pairs in ``Im >= 0`` (a pair below the axis becomes its conjugate); a pair whose
+    real snap ``(Re λ, real phase-normalised x)`` passes the residual test becomes real."""
+    lower = lam.imag < 0
+    lam = np.where(lower, np.conj(lam), lam)
+    X = np.where(lower[None, :], np.conj(X), X)
+    near = np.flatnonzero((lam.imag != 0) & (lam.imag <= 1e-4 * np.abs(lam)))
+    if near.size:
+        Xn = X[:, near]
+        top = np.argmax(np.abs(Xn), axis=0)
+        phase = Xn[top, np.arange(near.size)]
+        Xr = (Xn * (np.abs(phase) / phase)[None, :]).real.astype(complex)
+        Xr = Xr / np.maximum(np.linalg.norm(Xr, axis=0), 1e-300)
+        eta_r = pencil.residuals(lam[near].real.astype(complex), Xr)
+        real = np.nan_to_num(eta_r, nan=np.inf) <= residual_tol
+        idx = near[real]
+        lam = lam.copy()
+        X = X.copy()
+        eta = eta.copy()
+        lam[idx] = lam[idx].real
+        X[:, idx] = Xr[:, real]
+        eta[idx] = eta_r[real]
+    return lam, X, eta
+
+
 # --------------------------------------------------------------------------- Arnoldi path
 
 
-def _shift_solve(pencil: _Pencil, sigma: complex, k: int, options: CEAOptions) -> _Shift:
+def _factor(pencil: _Pencil, sigma: complex, options: CEAOptions, step: float):
+    """Sparse LU of ``P(σ)``; a σ at which it is exactly singular (σ an eigenvalue) is moved
+    by ``step`` (then 10x further, up to 4 times). Returns ``(lu, sigma)``."""
+    for attempt in range(5):
+        try:
+            lu = sla.splu(pencil.at(sigma), permc_spec=options.permc_spec,
+                          diag_pivot_thresh=options.pivot_threshold,
+                          options={"SymmetricMode": options.pivot_threshold < 1.0})
+            return lu, sigma
+        except RuntimeError:
+            sigma = sigma + step * (10.0 ** attempt) * complex(0.6, 0.8)
+    raise UserError(f"P(λ) = λ²M + λD + K is singular at every shift tried near {sigma:.6g}: the QEP is singular "
+                    "(a DOF or a combination of DOFs without mass, damping or stiffness)", source="matrices")
+
+
+def _shift_solve(pencil: _Pencil, sigma: complex, k: int, options: CEAOptions, step: float = 1e-7) -> _Shift:
     n = pencil.n
-    lu = sla.splu(pencil.at(sigma), permc_spec=options.permc_spec, diag_pivot_thresh=options.pivot_threshold,
-                  options={"SymmetricMode": options.pivot_threshold < 1.0})
+    lu, sigma = _factor(pencil, sigma, options, step)
     d_sigma = (pencil.D + sigma * pencil.M).tocsr()
     M = pencil.M
     count = [0]
@@ -301,8 +504,10 @@ def _shift_solve(pencil: _Pencil, sigma: complex, k: int, options: CEAOptions) -
         theta, Z = sla.eigs(operator, k=k, which="LM", ncv=ncv, tol=options.tol, maxiter=options.maxiter, v0=v0)
     except sla.ArpackNoConvergence as exc:
         theta, Z, converged = exc.eigenvalues, exc.eigenvectors, False
-    scale = np.max(np.abs(theta), initial=0.0)
-    finite = np.abs(theta) > 1e-14 * scale if scale > 0 else np.zeros(theta.shape, dtype=bool)
+    # θ = 0 is an infinite eigenvalue (singular M): |λ - σ| beyond 1e12 of the problem's scale
+    reach = 1e12 * max(abs(sigma), step / 1e-7)
+    with np.errstate(all="ignore"):
+        finite = np.abs(theta) * reach > 1.0
     lam = sigma + 1.0 / theta[finite]
     X, eta = _best_block(pencil, lam, Z[:, finite])
     good = eta <= options.residual_tol
@@ -315,22 +520,33 @@ def _shift_solve(pencil: _Pencil, sigma: complex, k: int, options: CEAOptions) -
         radius = float(distance[~good].min())
     else:
         radius = float(distance.max(initial=0.0))
-    return _Shift(sigma, k, lam[good], X[:, good], eta[good], radius, count[0], int((~good).sum()))
+    copies = _merge([(lam[good], X[:, good], eta[good])])[3]
+    if copies.size:  # the answer holds a copy: only the disc up to it holds the nearest eigenvalues
+        radius = min(radius, float(np.min(np.abs(copies - sigma))))
+    # near the real axis a shift returns both λ and conj(λ): one pair, no copy
+    lam_g, X_g, eta_g = _realified(pencil, lam[good], X[:, good], eta[good], options.residual_tol)
+    lam_g, X_g, eta_g, _ = _merge([(lam_g, X_g, eta_g)])
+    return _Shift(sigma, k, lam_g, X_g, eta_g, radius, count[0], int((~good).sum()))
 
 
-def _arnoldi(pencil: _Pencil, region, options: CEAOptions, vectors: bool) -> CEAResult:
+def _arnoldi(pencil: _Pencil, region, options: CEAOptions) -> CEAResult:
     rect = upper_cover(region)
     x0, x1, y0, y1 = rect
     width, height = x1 - x0, y1 - y0
+    if not (np.isfinite(width) and np.isfinite(height) and np.isfinite(max(abs(x0), abs(x1), abs(y0), abs(y1)))
+            and max(abs(x0), abs(x1), abs(y0), abs(y1)) < 1e150):
+        raise UserError(f"region {list(region)}: bounds beyond ±1e150 cannot be covered by shifts; give a finite "
+                        "band (1/s, rad/s)", source="region")
     centre_re = 0.5 * (x0 + x1)
     tall = height >= 2 * width
+    step = 1e-7 * max(width, height)
     shifts: list[_Shift] = []
     factorizations = 0
     sigma, k = complex(centre_re, y0 + 0.5 * min(width, height)), options.per_shift
     while True:
-        shift = _shift_solve(pencil, sigma, k, options)
+        shift = _shift_solve(pencil, sigma, k, options, step)
         factorizations += 1
-        shifts = [s for s in shifts if s.sigma != sigma] + [shift]
+        shifts = [s for s in shifts if s.sigma != shift.sigma] + [shift]
         centres = np.array([s.sigma for s in shifts])
         radii = np.array([min(s.radius, 1e300) for s in shifts])
         gaps = coverage.uncovered_points(rect, centres, radii)
@@ -339,11 +555,11 @@ def _arnoldi(pencil: _Pencil, region, options: CEAOptions, vectors: bool) -> CEA
         sigma, k = _next_shift(gaps, shifts, rect, centre_re, tall, options)
         if sigma is None:
             break
-    lam, X, eta = _merge(shifts)
-    found = X[:, lam.imag >= -1e-12 * np.maximum(np.abs(lam), 1.0)] if vectors else None
+    lam, X, eta, _ = _merge([(s.lam, s.X, s.eta) for s in shifts])
+    found = X[:, lam.imag >= 0]
     lam, X, eta = _mirror(lam, X, eta, region)
     order = sort_descending(lam)
-    return CEAResult(lam[order], eta[order], X[:, order] if vectors else None, found, centres, radii,
+    return CEAResult(lam[order], eta[order], X[:, order], found, centres, radii,
                      coverage.covered_fraction(rect, centres, radii), not gaps,
                      sum(s.rejected for s in shifts), factorizations, sum(s.solves for s in shifts),
                      reason="" if not gaps else f"region not covered after {factorizations} shifts")
@@ -390,36 +606,45 @@ def _next_shift(gaps, shifts, rect, centre_re, tall, options):
     return sigma, options.per_shift
 
 
-def _merge(shifts: list[_Shift]):
-    """Union of the shifts' eigenpairs with duplicates removed (see module doc)."""
-    if not shifts:
-        return np.empty(0, complex), np.empty((0, 0), complex), np.empty(0)
-    lam = np.concatenate([s.lam for s in shifts])
-    X = np.concatenate([s.X for s in shifts], axis=1)
-    eta = np.concatenate([s.eta for s in shifts])
-    source = np.concatenate([np.full(s.lam.size, j) for j, s in enumerate(shifts)])
+
+
+def _merge(parts):
+    """Union of eigenpairs (each part ``(lam, X, eta)`` in ``Im >= 0``) with copies removed
+    (module doc). Returns ``(lam, X, eta, copies)``, ``copies`` the eigenvalues dropped."""
+    parts = [p for p in parts if p[0].size]
+    if not parts:
+        return np.empty(0, complex), np.empty((0, 0), complex), np.empty(0), np.empty(0, complex)
+    lam = np.concatenate([p[0] for p in parts])
+    X = np.concatenate([p[1] for p in parts], axis=1)
+    eta = np.concatenate([p[2] for p in parts])
+    X = X / np.maximum(np.linalg.norm(X, axis=0), 1e-300)
     order = np.argsort(eta, kind="stable")
-    keep, taken = [], np.zeros(lam.size, dtype=bool)
+    keep, copies, taken = [], [], np.zeros(lam.size, dtype=bool)
     for i in order:
         if taken[i]:
             continue
-        cluster = np.flatnonzero(np.abs(lam - lam[i]) <= CLUSTER_TOLERANCE * max(abs(lam[i]), 1.0))
-        cluster = cluster[~taken[cluster]]
-        multiplicity = np.bincount(source[cluster]).max()
-        best = cluster[np.argsort(eta[cluster], kind="stable")][:multiplicity]
-        keep.extend(best.tolist())
+        near = np.abs(lam - lam[i]) <= CLUSTER_TOLERANCE * max(abs(lam[i]), 1e-300)
+        cluster = np.flatnonzero(near & ~taken)
+        cluster = cluster[np.argsort(eta[cluster], kind="stable")]
+        basis = np.empty((X.shape[0], 0), complex)
+        for j in cluster:
+            v = X[:, j]
+            rest = v - basis @ (basis.conj().T @ v)
+            size = np.linalg.norm(rest)
+            if size > INDEPENDENT:
+                keep.append(j)
+                basis = np.column_stack([basis, rest / size])
+            else:
+                copies.append(lam[j])
         taken[cluster] = True
     keep = np.array(sorted(keep), dtype=int)
-    return lam[keep], X[:, keep], eta[keep]
+    return lam[keep], X[:, keep], eta[keep], np.array(copies, dtype=complex)
 
 
 def _mirror(lam, X, eta, region):
-    """Eigenvalues of ``region`` from those found in ``Im >= 0``: each λ and conj(λ)."""
-    real = np.abs(lam.imag) <= 1e-12 * np.maximum(np.abs(lam), 1.0)
-    upper = real | (lam.imag > 0)  # shifts near the real axis also return the lower conjugates
-    lam, X, eta, real = lam[upper], X[:, upper], eta[upper], real[upper]
-    lam = np.where(real, lam.real + 0j, lam)
-    mirrored = ~real
+    """Eigenvalues of ``region`` from those found in ``Im >= 0``: each λ and conj(λ), a
+    real one (Im exactly 0, see :func:`_realified`) once."""
+    mirrored = lam.imag != 0
     all_lam = np.concatenate([lam, np.conj(lam[mirrored])])
     all_X = np.concatenate([X, np.conj(X[:, mirrored])], axis=1)
     all_eta = np.concatenate([eta, eta[mirrored]])

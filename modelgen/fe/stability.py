@@ -19,6 +19,58 @@ import numpy as np
 from ..errors import UserError
 
 
+#: verdicts of single eigenvalues (:func:`classify`)
+STABLE, MARGINAL, FLUTTER, DIVERGENCE = "stable", "marginal", "flutter", "divergence"
+
+
+def classify(lam: np.ndarray, tolerance) -> np.ndarray:
+    """Verdict of each eigenvalue (object array of str): ``"marginal"`` when
+    ``|Re λ| <= tolerance`` (the sign of Re λ is below the eigenvalue's accuracy: never
+    unstable), else ``"divergence"`` for a real eigenvalue with Re λ > 0 (static, 0 Hz),
+    ``"flutter"`` for a complex one with Re λ > 0, ``"stable"`` otherwise.
+    ``tolerance``: scalar or (m,) absolute accuracy in 1/s."""
+    lam = np.asarray(lam, dtype=complex).reshape(-1)
+    tol = np.broadcast_to(np.asarray(tolerance, dtype=float), lam.shape)
+    out = np.full(lam.shape, STABLE, dtype=object)
+    marginal = np.abs(lam.real) <= tol
+    positive = (lam.real > 0) & ~marginal
+    out[positive & (lam.imag == 0)] = DIVERGENCE
+    out[positive & (lam.imag != 0)] = FLUTTER
+    out[marginal] = MARGINAL
+    return out
+
+
+def verdict(lam: np.ndarray, tolerance) -> str:
+    """One set's verdict: ``"divergence"`` (a real eigenvalue with Re λ > 0 beyond its
+    tolerance; with flutter too: ``"divergence and flutter"``), ``"flutter"``,
+    ``"marginal"`` (no unstable mode, at least one marginal), ``"stable"``; ``"invalid"``
+    for NaN eigenvalues."""
+    lam = np.asarray(lam, dtype=complex).reshape(-1)
+    if lam.size and np.isnan(lam.real).any():
+        return "invalid"
+    kinds = set(classify(lam, tolerance))
+    if DIVERGENCE in kinds:
+        return "divergence and flutter" if FLUTTER in kinds else DIVERGENCE
+    for kind in (FLUTTER, MARGINAL):
+        if kind in kinds:
+            return kind
+    return STABLE
+
+
+def decisive_max_real(lam: np.ndarray, tolerance) -> float:
+    """Max Re λ that decides stability: a marginal eigenvalue enters as ``-tolerance``
+    (never unstable: counted apart), the others with their real part; ``-inf`` without
+    eigenvalues, NaN for an invalid set."""
+    lam = np.asarray(lam, dtype=complex).reshape(-1)
+    if not lam.size:
+        return -np.inf
+    if np.isnan(lam.real).any():
+        return float("nan")
+    tol = np.broadcast_to(np.asarray(tolerance, dtype=float), lam.shape)
+    marginal = np.abs(lam.real) <= tol
+    return float(np.max(np.where(marginal, -tol, lam.real)))
+
+
 @dataclass
 class StabilityMap:
     """``names`` (x, y) of the two axes with ``x``, ``y`` values; ``max_real`` (len(x), len(y))

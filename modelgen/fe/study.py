@@ -49,6 +49,7 @@ from ..errors import UserError
 from ..uq.progress import Stages
 from .cea import CEAOptions
 from .evaluator import SparseEvaluator, max_real_of, resolve_region
+from .stability import DIVERGENCE, FLUTTER, MARGINAL, classify, decisive_max_real, verdict
 
 SOLVERS = ("reduced", "full")
 #: relative frequency gap that separates two unstable modes in the report's table
@@ -247,7 +248,7 @@ class FEStability:
         P = self.full.parameter_array(full)
         op = self.model.system.operating_point(P)
         self.log(f"{self.model.name}: {n} sets ({self.options.solver} solver)")
-        exact = self._full_solves(P, applications) if self.options.solver == "full" else None
+        exact, exact_tol = self._full_solves(P, applications) if self.options.solver == "full" else (None, None)
         if op.valid.any() and (exact is None or self.options.map_points):
             self._build_reduced(P, op)
         if exact is not None:
@@ -265,11 +266,29 @@ class FEStability:
         values = max_real_of(lam)
         if self.reduced is not None:
             self.report["reduced"]["check"] = self._check(P, values, op, exact)
+        tolerance = exact_tol if exact_tol is not None else [self._reduced_tolerance()] * n
+        values = np.array([decisive_max_real(lam_i, tol_i) for lam_i, tol_i in zip(lam, tolerance)])
+        verdicts = [verdict(lam_i, tol_i) for lam_i, tol_i in zip(lam, tolerance)]
         if self.failed:
-            values[np.isin(applications.astype(np.int64), list(self.failed))] = np.nan
+            failed = np.isin(applications.astype(np.int64), list(self.failed))
+            values[failed] = np.nan
+            verdicts = ["invalid" if bad else v for v, bad in zip(verdicts, failed)]
         nominal = np.zeros(n, dtype=bool) if nominal is None else np.asarray(nominal, dtype=bool)
-        self.report["unstable_modes"] = unstable_modes([lam[i] for i in np.flatnonzero(nominal)],
-                                                       applications[nominal])
+        picked = np.flatnonzero(nominal)
+        self.report["unstable_modes"] = unstable_modes([lam[i] for i in picked], applications[nominal],
+                                                       [tolerance[i] for i in picked])
+        self.report["marginal_modes"] = unstable_modes([lam[i] for i in picked], applications[nominal],
+                                                       [tolerance[i] for i in picked], marginal=True)
+        self.report["verdicts"] = {kind: int(sum(v == kind for v in verdicts))
+                                   for kind in ("stable", "marginal", "flutter", "divergence",
+                                                "divergence and flutter", "invalid")}
+        self.report["marginal"] = {
+            "tolerance": ("per eigenvalue: 10 κ(λ) η of the full solve (condition number times backward error)"
+                          if exact_tol is not None else
+                          f"{tolerance[0]:.3g} 1/s: the larger of the reduced model's measured max-Re error at the "
+                          "held-back sets and the full solves' own eigenvalue accuracy there"),
+            "rule": "|Re λ| <= tolerance: marginal (sign unknown), counted apart and never unstable; it enters max Re "
+                    "as -tolerance"}
         self.report["sets"] = int(n)
         self.report["seconds"] = {"evaluation": time.perf_counter() - started}
         if self.options.map_points and self.reduced is not None:
@@ -280,6 +299,7 @@ class FEStability:
         started = time.perf_counter()
         self.log(f"{self.model.name}: {P.shape[1]} full solves")
         results = self.full.solve_sets(P, self.region, executor=self.executor)
+        self._check_tolerances = [float(np.max(r.tolerances, initial=0.0)) for r in results]
         incomplete = 0
         for r, app in zip(results, applications):
             if r.method != "invalid" and not r.complete:
@@ -289,7 +309,16 @@ class FEStability:
                                       "seconds": time.perf_counter() - started,
                                       "factorizations": int(sum(r.factorizations for r in results)),
                                       "solves": int(sum(r.solves for r in results))}
-        return [r.eigenvalues for r in results]
+        return [r.eigenvalues for r in results], [r.tolerances for r in results]
+
+    def _reduced_tolerance(self) -> float:
+        """Accuracy (1/s) of the reduced model's real parts: its measured max-Re error at the
+        held-back sets, or the full solves' eigenvalue accuracy there if larger (0 unmeasured)."""
+        check = (self.report.get("reduced") or {}).get("check") or {}
+        error = check.get("max_real_error_max", 0.0)
+        own = check.get("tolerance_full", 0.0)
+        values = [v for v in (error, own) if v is not None and np.isfinite(v)]
+        return float(max(values, default=0.0))
 
     # ------------------------------------------------------------------ reduced model
 
@@ -384,7 +413,8 @@ class FEStability:
                     not np.any(np.all(np.isclose(snapshot_P, P[:, j:j + 1]), axis=0)):
                 chosen.append(int(j))
         points = {name: P[row, chosen] for row, name in enumerate(names)}
-        oracle = _Solved(self.full, self.executor) if exact is None else _Known([exact[j] for j in chosen])
+        oracle = _Solved(self.full, self.executor) if exact is None else \
+            _Known([exact[j] for j in chosen], [self._check_tolerances[j] for j in chosen])
         self.log(f"{self.model.name}: reduced model checked at {len(chosen)} held-back sets")
         started = time.perf_counter()
         results = compare(self.reduced, oracle, points, self.region)
@@ -401,6 +431,7 @@ class FEStability:
             "verdicts_agree": all(c["stable_full"] == c["stable_reduced"] for c in results),
             "missing": int(sum(c["missing"] for c in results)), "extra": int(sum(c["extra"] for c in results)),
             "near_boundary": int(np.sum(np.abs(values[finite]) < worst_re)) if diff else 0,
+            "tolerance_full": float(max(oracle.tolerances, default=0.0)),
             "seconds": seconds,
             "selection": "held-back study sets (no snapshot): those nearest the stability boundary and the one "
                          "farthest from every snapshot",
@@ -449,23 +480,30 @@ class FEStability:
 
 
 class _Known:
-    """Eigenvalues already solved, answered as an evaluator would."""
+    """Eigenvalues already solved, answered as an evaluator would (``tolerances``: the
+    largest eigenvalue accuracy of each set)."""
 
-    def __init__(self, eigenvalues):
+    def __init__(self, eigenvalues, tolerances):
         self.known = eigenvalues
+        self.tolerances = tolerances
 
     def eigenvalues(self, params, region):
         return self.known
 
 
 class _Solved:
-    """The full evaluator as :func:`modelgen.fe.reduce.compare` calls it, spread over an executor."""
+    """The full evaluator as :func:`modelgen.fe.reduce.compare` calls it, spread over an
+    executor; keeps the largest eigenvalue accuracy of each set in ``tolerances``."""
 
     def __init__(self, full: SparseEvaluator, executor):
         self.full, self.executor = full, executor
+        self.tolerances: list[float] = []
 
     def eigenvalues(self, params, region):
-        return self.full.eigenvalues(params, region, executor=self.executor)
+        P = self.full.parameter_array(params)
+        results = self.full.solve_sets(P, resolve_region(region, self.full.region), executor=self.executor)
+        self.tolerances = [float(np.max(r.tolerances, initial=0.0)) for r in results if r.method != "invalid"]
+        return [r.eigenvalues for r in results]
 
 
 def _product(axes: dict) -> list[dict]:
@@ -532,26 +570,37 @@ def coefficient_terms(mech) -> list[str]:
     return out
 
 
-def unstable_modes(eigenvalues: list[np.ndarray], applications) -> list[dict]:
-    """Unstable eigenvalues (Re > 0, Im >= 0) of the given sets grouped into modes by
-    frequency (a gap of more than :data:`MODE_GAP` relative starts a new mode): per mode the
-    number of applications, the frequency (Hz) and the growth rate Re λ (1/s)."""
+def unstable_modes(eigenvalues: list[np.ndarray], applications, tolerances=None, marginal: bool = False) -> list[dict]:
+    """Unstable eigenvalues (Re > 0 beyond their tolerance, Im >= 0; ``marginal``: those
+    with ``|Re λ| <= tolerance`` instead) of the given sets grouped into modes by frequency
+    (a gap of more than :data:`MODE_GAP` relative starts a new mode; real eigenvalues, 0 Hz,
+    form their own group): per mode its ``kind`` (``"divergence"``: real eigenvalues, a
+    static instability; ``"flutter"``; ``"marginal"``), the number of applications, the
+    frequency (Hz) and the growth rate Re λ (1/s). ``tolerances``: per set a scalar or one
+    value per eigenvalue (None: 0)."""
     records = []
-    for lam, app in zip(eigenvalues, applications):
-        lam = np.asarray(lam)
-        hot = lam[np.isfinite(lam) & (lam.real > 0) & (lam.imag >= 0)]
-        records += [(abs(v.imag) / (2 * np.pi), v.real, int(app)) for v in hot]
+    tolerances = [0.0] * len(eigenvalues) if tolerances is None else tolerances
+    for lam, app, tol in zip(eigenvalues, applications, tolerances):
+        lam = np.asarray(lam, dtype=complex).reshape(-1)
+        tol = np.broadcast_to(np.asarray(tol, dtype=float), lam.shape)
+        kinds = classify(np.where(np.isfinite(lam), lam, -np.inf), tol)
+        wanted = (kinds == MARGINAL) if marginal else np.isin(kinds, (FLUTTER, DIVERGENCE))
+        hot = lam[np.isfinite(lam) & wanted & (lam.imag >= 0)]
+        records += [(v.imag != 0, abs(v.imag) / (2 * np.pi), v.real, int(app)) for v in hot]
     if not records:
         return []
     records.sort()
-    freq = np.array([r[0] for r in records])
-    cuts = np.flatnonzero(np.diff(freq) > MODE_GAP * np.maximum(freq[1:], 1.0)) + 1
+    complex_ = np.array([r[0] for r in records])
+    freq = np.array([r[1] for r in records])
+    cuts = np.flatnonzero((np.diff(freq) > MODE_GAP * np.maximum(freq[1:], 1.0)) | np.diff(complex_)) + 1
     out = []
     for group in np.split(np.arange(len(records)), cuts):
         f = freq[group]
-        growth = np.array([records[i][1] for i in group])
-        out.append({"frequency_hz": {"min": float(f.min()), "median": float(np.median(f)), "max": float(f.max())},
+        growth = np.array([records[i][2] for i in group])
+        kind = MARGINAL if marginal else (FLUTTER if complex_[group[0]] else DIVERGENCE)
+        out.append({"kind": kind,
+                    "frequency_hz": {"min": float(f.min()), "median": float(np.median(f)), "max": float(f.max())},
                     "growth_rate": {"min": float(growth.min()), "median": float(np.median(growth)),
                                     "max": float(growth.max())},
-                    "applications": len({records[i][2] for i in group})})
+                    "applications": len({records[i][3] for i in group})})
     return out
