@@ -84,7 +84,7 @@ def test_disk_brake100_wide_region_complete_or_incomplete(disk_brake):
     reference = qz_region(*(X[0] for X in ev.matrices({"omega": 4 * np.pi})), region)
     assert reference.size == 200
     if result.complete:
-        assert result.eigenvalues.size == 200 and discrepancy(result.eigenvalues, reference) < 2e-8
+        assert result.eigenvalues.size == 200 and discrepancy(result.eigenvalues, reference) <= 1e-8
 
 
 @pytest.fixture(scope="module")
@@ -92,13 +92,14 @@ def example(tmp_path_factory):
     from modelgen import registry
 
     registry.clear()
-    return modelgen.load_model(write_example(tmp_path_factory.mktemp("example"))["coulomb"])
+    return write_example(tmp_path_factory.mktemp("example"))
 
 
-@pytest.mark.parametrize("kappa_R, mu", [(1.0, 0.3), (1.5, 0.5)])
-def test_example_every_dense_eigenvalue_found(example, kappa_R, mu):
-    model = example
-    params = {"mu": mu, "kappa_R": kappa_R}
+@pytest.mark.parametrize("law, params", [("coulomb", {"mu": 0.3}), ("coulomb", {"mu": 0.5, "kappa_R": 1.5}),
+                                         ("ostermeyer", {"kappa_R": 1.5})])
+def test_example_every_dense_eigenvalue_found(example, law, params):
+    """The pad-on-strip example, Coulomb and Ostermeyer (bordered by the law's rows)."""
+    model = modelgen.load_model(example[law])
     ev = model.evaluator(options=SPARSE)
     result = ev.solve(params)[0]
     reference = qz_region(*(X[0] for X in ev.matrices(params)), model.region)
@@ -243,3 +244,12 @@ def test_cea_csv_and_json_carry_full_precision(divergent, capsys):
     out = json.loads(capsys.readouterr().out)
     assert [complex(e["re"], e["im"]) for e in out["eigenvalues"]] == list(exact.eigenvalues)
     assert main(["cea", str(divergent), "--format", "xml"]) == 2
+
+
+def test_a_region_beyond_any_cover_is_one_line():
+    from modelgen.errors import UserError
+
+    m = matrices(100, 10)
+    M, D, K = m["M"], 2 * m["M"] + 2e-6 * m["K0"], m["K0"]
+    with pytest.raises(UserError, match="region .* cannot be covered"):
+        solve_region(M, D, K, (-1e300, 1e300, 0.0, 1e300), SPARSE)
