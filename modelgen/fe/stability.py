@@ -75,7 +75,9 @@ def decisive_max_real(lam: np.ndarray, tolerance) -> float:
 class StabilityMap:
     """``names`` (x, y) of the two axes with ``x``, ``y`` values; ``max_real`` (len(x), len(y))
     in 1/s (-inf: no eigenvalue in the region, NaN: invalid set); ``unstable`` one record
-    per unstable eigenvalue ``(x, y, re 1/s, freq Hz)``; ``region`` analysed; ``seconds``."""
+    per unstable eigenvalue ``(x, y, re 1/s, freq Hz)`` (Re λ beyond ``tolerance``);
+    ``region`` analysed; ``seconds``; ``tolerance`` (1/s): a set whose max Re is within it
+    of 0 is marginal (:func:`classify`), not unstable."""
 
     names: tuple[str, str]
     x: np.ndarray
@@ -85,11 +87,20 @@ class StabilityMap:
     region: tuple
     seconds: float = 0.0
     fixed: dict = field(default_factory=dict)
+    tolerance: float = 0.0
 
     @property
     def stable_fraction(self) -> float:
+        """Fraction of the valid grid that is not unstable (max Re < 0 or marginal)."""
         finite = ~np.isnan(self.max_real)
-        return float(np.mean(self.max_real[finite] < 0)) if finite.any() else float("nan")
+        values = self.max_real[finite]
+        return float(np.mean((values < 0) | (np.abs(values) <= self.tolerance))) if finite.any() else float("nan")
+
+    @property
+    def marginal_fraction(self) -> float:
+        """Fraction of the valid grid whose max Re is within ``tolerance`` of 0."""
+        finite = ~np.isnan(self.max_real)
+        return float(np.mean(np.abs(self.max_real[finite]) <= self.tolerance)) if finite.any() else float("nan")
 
     def unstable_frequencies(self) -> np.ndarray:
         """Distinct frequencies (Hz, rounded to 0.1 Hz) of the unstable modes over the map."""
@@ -115,7 +126,7 @@ def stability_map(evaluator, grid: dict, region=None, params: dict | None = None
                          fixed)
 
 
-def _evaluate_map(evaluator, names, xs, ys, params, region, fixed) -> StabilityMap:
+def _evaluate_map(evaluator, names, xs, ys, params, region, fixed, tolerance: float = 0.0) -> StabilityMap:
     """One batched evaluation of the (len(xs) * len(ys)) sets ``params`` (x-major)."""
     started = time.perf_counter()
     lam = evaluator.eigenvalues(params, region)
@@ -125,16 +136,16 @@ def _evaluate_map(evaluator, names, xs, ys, params, region, fixed) -> StabilityM
     X, Y = np.meshgrid(xs, ys, indexing="ij")
     records = []
     for i, values in enumerate(lam):
-        hot = values[np.isfinite(values) & (values.real > 0)]
+        hot = values[np.isfinite(values) & (values.real > max(tolerance, 0.0))]
         hot = hot[hot.imag >= 0]
         records += [(X.flat[i], Y.flat[i], v.real, abs(v.imag) / (2 * np.pi)) for v in hot]
     return StabilityMap(tuple(names), np.asarray(xs, dtype=float), np.asarray(ys, dtype=float),
                         max_real_of(lam).reshape(X.shape), np.array(records).reshape(-1, 4),
-                        tuple(region) if region is not None else (), seconds, fixed)
+                        tuple(region) if region is not None else (), seconds, fixed, float(tolerance))
 
 
 def coefficient_map(evaluator, P: np.ndarray, ranges: dict, points: int, region=None,
-                    op=None) -> StabilityMap | None:
+                    op=None, tolerance: float = 0.0) -> StabilityMap | None:
     """Max Re over the first ranged parameter (``ranges``: name -> (lo, hi), ``points``
     values; without a range a single column at the sets' value) × the operating friction
     coefficient over the range the study's sets ``P`` (n_params, N) span.
@@ -145,7 +156,8 @@ def coefficient_map(evaluator, P: np.ndarray, ranges: dict, points: int, region=
     coefficient at their own operating parameters (axis "sets by operating mu"; at another
     x the law may settle at another coefficient), each evaluated as it is. Other
     parameters: those of the study set with the median operating coefficient. None when no
-    set is valid. ``op``: the operating point of ``P`` when the caller has it.
+    set is valid. ``op``: the operating point of ``P`` when the caller has it;
+    ``tolerance``: the marginal band of max Re (1/s, :class:`StabilityMap`).
     """
     system = evaluator.system
     names = list(evaluator.parameter_names)
@@ -178,7 +190,7 @@ def coefficient_map(evaluator, P: np.ndarray, ranges: dict, points: int, region=
         grid[names.index(xn)] = np.repeat(xs, ys.size)
     label = coefficient if direct else f"sets by operating {coefficient}"
     fixed = {n: float(base[names.index(n)]) for n in names if n != xn and (not direct or n != law.coefficient[1])}
-    return _evaluate_map(evaluator, (xn, label), xs, ys, dict(zip(names, grid)), region, fixed)
+    return _evaluate_map(evaluator, (xn, label), xs, ys, dict(zip(names, grid)), region, fixed, tolerance)
 
 
 def map_figure(smap: StabilityMap, title: str = "") -> bytes:

@@ -292,7 +292,7 @@ class FEStability:
         self.report["sets"] = int(n)
         self.report["seconds"] = {"evaluation": time.perf_counter() - started}
         if self.options.map_points and self.reduced is not None:
-            self._stability_map(P, op)
+            self._stability_map(P, op, self._reduced_tolerance())
         return values
 
     def _full_solves(self, P: np.ndarray, applications: np.ndarray) -> list[np.ndarray]:
@@ -439,19 +439,21 @@ class FEStability:
 
     # ------------------------------------------------------------------ map
 
-    def _stability_map(self, P: np.ndarray, op) -> None:
+    def _stability_map(self, P: np.ndarray, op, tolerance: float = 0.0) -> None:
         from .stability import coefficient_map
 
         started = time.perf_counter()
         self.log(f"{self.model.name}: stability map, {self.options.map_points} points per axis")
-        self.map = coefficient_map(self.reduced, P, self.ranges, self.options.map_points, self.region, op)
+        self.map = coefficient_map(self.reduced, P, self.ranges, self.options.map_points, self.region, op,
+                                   tolerance)
         if self.map is not None:
             self.report["stability_map"] = {
                 "axes": [name for name in self.map.names if name],
                 "points": [k for k, name in zip(self.map.max_real.shape, self.map.names) if name],
                 "x_range": [float(self.map.x.min()), float(self.map.x.max())],
                 "y_range": [float(self.map.y.min()), float(self.map.y.max())],
-                "stable_fraction": self.map.stable_fraction, "evaluator": "reduced",
+                "stable_fraction": self.map.stable_fraction, "marginal_fraction": self.map.marginal_fraction,
+                "tolerance": self.map.tolerance, "evaluator": "reduced",
                 "seconds": time.perf_counter() - started}
 
     def summary(self) -> dict:
