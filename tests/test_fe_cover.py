@@ -253,3 +253,44 @@ def test_a_region_beyond_any_cover_is_one_line():
     M, D, K = m["M"], 2 * m["M"] + 2e-6 * m["K0"], m["K0"]
     with pytest.raises(UserError, match="region .* cannot be covered"):
         solve_region(M, D, K, (-1e300, 1e300, 0.0, 1e300), SPARSE)
+
+
+def _in_units(folder, factor) -> dict:
+    """The 15-node example with its pad DOFs in other units: x_pad -> factor * x_pad in the files
+    (M, K, D terms T·A·T, the contact row n T, the force column T t)."""
+    import scipy.io
+
+    files = write_example(folder, n_disc=10, n_pad=5)
+    T = np.ones(30)
+    T[20:] = factor
+    St = sp.diags(T)
+    mats = scipy.io.loadmat(folder / "structure.mat")
+    scipy.io.savemat(folder / "structure.mat", {k: (St @ sp.csc_matrix(mats[k]) @ St).tocsc()
+                                                for k in ("M", "K0", "DG", "KG")})
+    sp.save_npz(folder / "KR.npz", (St @ sp.load_npz(folder / "KR.npz") @ St).tocsr())
+    for name, shape in (("n", (1, -1)), ("t", (-1, 1))):
+        v = scipy.io.mmread(str(folder / f"{name}.mtx"))
+        v = np.asarray(v.todense() if sp.issparse(v) else v).reshape(-1)
+        scipy.io.mmwrite(str(folder / f"{name}.mtx"), (v * T).reshape(shape))
+    return files
+
+
+def test_units_of_the_dofs_change_neither_cea_nor_the_reduced_study(tmp_path):
+    """Through model files: the pad in mm (1e-3) or scaled by 200; the full solve and the
+    study's reduced model (its POD is taken in the equilibrated coordinates) give the same numbers."""
+    from modelgen import registry
+    from modelgen.fe.study import FEStability, FEStudyOptions
+
+    out = []
+    for k, factor in enumerate((1.0, 1e-3, 200.0)):
+        registry.clear()
+        model = modelgen.load_model(_in_units(tmp_path / str(k), factor)["coulomb"])
+        full = model.evaluator().solve({"kappa_R": 2.0})[0]
+        step = FEStability(model, FEStudyOptions(solver="reduced", map_points=0, checks=1, levels=2, compress=0,
+                                                 values={"kappa_R": 2.0}))
+        out.append((full.eigenvalues, step.max_real({"mu": np.linspace(0.2, 0.6, 8)}, np.arange(8))))
+    (lam, values), others = out[0], out[1:]
+    assert values.max() > 0 and values.min() > 0     # flutter at every set (kappa_R mu >= 0.4)
+    for other_lam, other_values in others:
+        assert discrepancy(other_lam, lam) <= 1e-8
+        np.testing.assert_allclose(other_values, values, rtol=1e-8)

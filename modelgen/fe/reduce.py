@@ -9,9 +9,12 @@
    neighbours the discs caught, which make the basis robust to modes moving in and out.
    Only the structural block ``x`` of an augmented eigenvector is used; the friction
    law's rows are kept unreduced.
-2. **POD.** The snapshot matrix ``X = [Re x_1, Im x_1, ...]`` (unit-norm columns) is
-   factored by a thin SVD ``X = U Σ W^T``; the basis is ``V = U[:, :d]`` (orthonormal,
-   real) with ``d`` the smallest dimension whose truncation error estimate
+2. **POD.** The snapshot matrix ``X = [Re x̃_1, Im x̃_1, ...]`` of the eigenvectors in the
+   equilibrated coordinates ``x̃ = S^{-1} x`` (``S`` the CEA's diagonal congruence scaling
+   at the first snapshot, :func:`modelgen.fe.cea.equilibration`: the basis does not depend
+   on the units of the DOFs; unit-norm columns) is factored by a thin SVD ``X = U Σ W^T``;
+   the basis is ``V = S U[:, :d]`` (real; orthonormal in the equilibrated coordinates)
+   with ``d`` the smallest dimension whose truncation error estimate
    ``σ_{d+1}/σ_1 = ‖X - V V^T X‖_2 / ‖X‖_2`` (Eckart-Young; the criterion of Gräbner
    et al., ZAMM 2016) is at most ``tol``, or ``dimension`` when given. The discarded
    energy ``(Σ_{i>d} σ_i² / Σ σ_i²)^{1/2}`` is reported with it.
@@ -57,7 +60,8 @@ SINGULAR_MASS = 1e-12
 
 @dataclass
 class Basis:
-    """The POD basis: ``V`` (n, d) orthonormal; ``singular_values`` all of them, descending;
+    """The POD basis: ``V = S U`` (n, d), ``U`` orthonormal, ``S = diag(weights)`` the
+    equilibration of the DOFs (None: 1); ``singular_values`` all of them, descending;
     ``error_estimate`` σ_{d+1}/σ_1 (0 when nothing was cut); ``energy_error`` the
     discarded energy fraction's square root; ``points`` the snapshot parameter sets;
     ``vectors`` snapshot eigenvectors used; ``seconds`` by stage."""
@@ -72,6 +76,7 @@ class Basis:
     modes: np.ndarray | None = field(default=None, repr=False)  # every left singular vector (n, rank)
     #: the snapshot eigenvectors per snapshot point (complex (n, m_i) each), for reuse
     snapshot_vectors: list = field(default_factory=list, repr=False)
+    weights: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def dimension(self) -> int:
@@ -84,7 +89,7 @@ class Basis:
             raise UserError(f"dimension={dimension} outside 1..{sigma.size}", source="reduced")
         d = int(dimension)
         return Basis(self.modes[:, :d], sigma, *truncation_errors(sigma, d), self.points, self.vectors,
-                     dict(self.seconds), self.modes, self.snapshot_vectors)
+                     dict(self.seconds), self.modes, self.snapshot_vectors, self.weights)
 
 
 def truncation_errors(sigma: np.ndarray, d: int) -> tuple[float, float]:
@@ -128,12 +133,15 @@ def check_tol(tol) -> float:
     return float(tol)
 
 
-def pod(vectors: list[np.ndarray], tol: float = 1e-5, dimension: int | None = None) -> tuple:
-    """``(V, singular values, error estimate, energy error, all left singular vectors)`` of
-    complex snapshot vectors (n, m_i)."""
-    columns = [v / np.maximum(np.linalg.norm(v, axis=0), 1e-300) for v in vectors if v.size]
-    if not columns:
+def pod(vectors: list[np.ndarray], tol: float = 1e-5, dimension: int | None = None, weights=None) -> tuple:
+    """``(V, singular values, error estimate, energy error, all modes)`` of complex snapshot
+    vectors (n, m_i); ``weights`` (n,): the POD of ``x / weights`` and ``V = weights * U``
+    (module doc), the modes likewise."""
+    if not any(v.size for v in vectors):
         raise UserError("the snapshot solves found no eigenvectors (is the region empty?)", source="snapshots")
+    w = np.ones(vectors[0].shape[0]) if weights is None else np.asarray(weights, dtype=float)
+    vectors = [v / w[:, None] for v in vectors]
+    columns = [v / np.maximum(np.linalg.norm(v, axis=0), 1e-300) for v in vectors if v.size]
     X = np.concatenate(columns, axis=1)
     X = np.concatenate([X.real, X.imag], axis=1)
     U, sigma, _ = np.linalg.svd(X, full_matrices=False)
@@ -146,7 +154,20 @@ def pod(vectors: list[np.ndarray], tol: float = 1e-5, dimension: int | None = No
             raise UserError(f"dimension={dimension} outside 1..{sigma.size} (the snapshot vectors' rank bound)",
                             source="reduced")
         d = int(dimension)
+    U = w[:, None] * U
     return U[:, :d], sigma, *truncation_errors(sigma, d), U
+
+
+def dof_weights(full, P: np.ndarray) -> np.ndarray:
+    """The CEA's equilibration of the structure's DOFs (n,) at the parameter set ``P``
+    (n_params, 1): the POD's weights (module doc)."""
+    from .cea import equilibration
+
+    n = full.model.system.n
+    mats = full.system.matrices_at(P)[0]
+    if mats is None:
+        return np.ones(n)
+    return equilibration(*mats)[0][:n]
 
 
 def reduce(model, snapshots, region=None, *, tol: float = 1e-5, dimension: int | None = None,
@@ -191,10 +212,12 @@ def _reduce(model, snapshots, region, tol, dimension, options, executor, snapsho
     if reuse is not None:
         vectors = list(reuse.basis.snapshot_vectors) + vectors
         points = list(reuse.basis.points) + points
-    V, sigma, error, energy, modes = pod(vectors, tol, dimension)
+    weights = reuse.basis.weights if reuse is not None and reuse.basis.weights is not None else \
+        dof_weights(full, P[:, :1])
+    V, sigma, error, energy, modes = pod(vectors, tol, dimension, weights)
     decomposed = time.perf_counter()
     basis = Basis(V, sigma, error, energy, points, int(sum(v.shape[1] for v in vectors)), modes=modes,
-                  snapshot_vectors=vectors)
+                  snapshot_vectors=vectors, weights=weights)
     reduced = ReducedEvaluator(model, basis, region)
     basis.seconds = {"snapshots": solved - started, "svd": decomposed - solved,
                      "projection": time.perf_counter() - decomposed}
@@ -253,10 +276,10 @@ class ReducedEvaluator(MatrixEvaluator):
             vectors = [self.basis.V @ q for q in self._region_vectors(P, region) if q.size]
         if not vectors:
             raise UserError("compressed: no eigenvector in the region at the points", source="reduced")
-        V, sigma, error, energy, modes = pod(vectors, tol)
+        V, sigma, error, energy, modes = pod(vectors, tol, weights=self.basis.weights)
         seconds = {**self.basis.seconds, "compression": time.perf_counter() - started}
         basis = Basis(V, sigma, error, energy, self.basis.points, int(sum(v.shape[1] for v in vectors)), seconds,
-                      modes, self.basis.snapshot_vectors)
+                      modes, self.basis.snapshot_vectors, self.basis.weights)
         basis.first_level = {"dimension": self.d, "error_estimate": self.basis.error_estimate,
                              "vectors": self.basis.vectors, "points": int(P.shape[1])}
         return ReducedEvaluator(self.model, basis, self.region)
