@@ -294,3 +294,14 @@ def test_units_of_the_dofs_change_neither_cea_nor_the_reduced_study(tmp_path):
     for other_lam, other_values in others:
         assert discrepancy(other_lam, lam) <= 1e-8
         np.testing.assert_allclose(other_values, values, rtol=1e-8)
+
+
+def test_an_unconnected_dof_is_named_in_one_line():
+    from modelgen.errors import UserError
+
+    m = matrices(10, 5)
+    keep = sp.diags(np.where(np.arange(30) == 3, 0.0, 1.0))
+    M, D, K = (keep @ X @ keep for X in (m["M"], 2 * m["M"] + 2e-6 * m["K0"], m["K0"]))
+    for options in (SPARSE, CEAOptions()):
+        with pytest.raises(UserError, match="DOF 3 .*no mass, damping or stiffness"):
+            solve_region(M, D, K, (-300.0, 300.0, 0.0, 5000.0), options)
