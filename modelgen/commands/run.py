@@ -119,10 +119,11 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, scheduler_
     if not quiet:
         for name, r in result.summary["results"].items():
             p = r["p_stable"]
-            ci = r["bootstrap"]["nominal"]
+            ci = r["sampling"]
             click.echo(f"{name}: P(stable) = {p['nominal']:.4f}  [{p['min']:.4f}, {p['max']:.4f}] (alpha = 0), "
-                       f"{100 * r['bootstrap']['level']:.0f} % CI {ci['lo']:.4f}..{ci['hi']:.4f} "
-                       f"({r['bootstrap']['method']} bootstrap, block {r['bootstrap']['block_length']:g}), "
+                       f"{100 * ci['level']:.0f} % CI {ci['lo']:.4f}..{ci['hi']:.4f} "
+                       f"({ci['from']}; bootstrap block {r['bootstrap']['block_length']:g}, sequence-model "
+                       f"memory {ci['model']['memory']:g}), "
                        f"{r['n_applications']} applications, {r['n_failed']} excluded")
         if result.summary["data"].get("synthetic"):
             click.echo("data: the built-in synthetic procedure (demonstration numbers, not a measurement; "

@@ -108,6 +108,15 @@ class ModelError:
                                                           "nominal amplitude")
     patch_power_exponent: float = _setting(1.0, "-", 0.0, 4.0, "amplitude grows as (mean power / "
                                                                 "patch_power) ** exponent")
+    level_sigma: float = _setting(0.0, "-", 0.0, 1.0, "stationary standard deviation of a slow relative "
+                                                       "drift of the friction level from application to "
+                                                       "application (AR(1); 0: none)")
+    level_correlation: float = _setting(0.99, "-", 0.0, 0.999999, "lag-1 correlation of the level drift "
+                                                                   "(memory -1/ln(rho) applications)")
+    regime_amplitude: float = _setting(0.0, "-", 0.0, 0.9, "relative drop of the friction level in fade "
+                                                            "blocks, alternating with recovery blocks (0: none)")
+    regime_min: int = _setting(20, "applications", 1, 100_000, "shortest fade or recovery block", integer=True)
+    regime_max: int = _setting(50, "applications", 1, 100_000, "longest fade or recovery block", integer=True)
 
 
 @dataclass(frozen=True)
@@ -132,7 +141,7 @@ class Artefacts:
 
 
 SETTINGS = {"rig": Rig, "noise": Noise, "model_error": ModelError, "artefacts": Artefacts}
-_PAIRS = {"model_error": [("cycle_period_min", "cycle_period_max")],
+_PAIRS = {"model_error": [("cycle_period_min", "cycle_period_max"), ("regime_min", "regime_max")],
           "artefacts": [("lead_in_min", "lead_in_max"), ("lead_out_min", "lead_out_max"),
                         ("dropout_min", "dropout_max"), ("spike_min", "spike_max")]}
 

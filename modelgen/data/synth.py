@@ -295,7 +295,7 @@ class _Generator:
         memory[0] = me.memory_sigma * self.rng_err.standard_normal()
         for i in range(1, n + 1):
             memory[i] = rho * memory[i - 1] + shocks[i]
-        self.memory = memory
+        self.memory = memory + self._level_memory(n, me)
         self.period = self.rng_err.uniform(me.cycle_period_min, me.cycle_period_max, n)
         self.phase = self.rng_err.uniform(0.0, 2.0 * np.pi, n)
         self.amplitude = me.cycle_amplitude * self.rng_err.uniform(0.5, 1.5, n)
@@ -356,6 +356,32 @@ class _Generator:
             hi = min(max(hi, lo + 1), self.plan.n)
             yield lo, hi
             lo = hi
+
+    def _level_memory(self, n, me) -> np.ndarray:
+        """Slow relative changes of the friction level at the n + 1 application boundaries: an
+        AR(1) drift and alternating fade / recovery blocks (both zero by default; their own
+        random stream, so the default procedure's numbers do not depend on them)."""
+        out = np.zeros(n + 1)
+        if me.level_sigma == 0.0 and me.regime_amplitude == 0.0:
+            return out
+        rng = np.random.default_rng(np.random.SeedSequence(self.seed).spawn(6)[5])
+        if me.level_sigma > 0.0:
+            rho = me.level_correlation
+            shocks = rng.standard_normal(n + 1) * me.level_sigma * math.sqrt(1.0 - rho * rho)
+            level = np.empty(n + 1)
+            level[0] = me.level_sigma * rng.standard_normal()
+            for i in range(1, n + 1):
+                level[i] = rho * level[i - 1] + shocks[i]
+            out += level
+        if me.regime_amplitude > 0.0:
+            fade = bool(rng.integers(2))
+            i = -int(rng.integers(0, me.regime_max))       # the first block starts before the procedure
+            while i < n + 1:
+                length = int(rng.integers(me.regime_min, me.regime_max + 1))
+                if fade:
+                    out[max(i, 0): i + length] -= me.regime_amplitude
+                fade, i = not fade, i + length
+        return out
 
     def _loaded(self, lo, hi):
         """Noise-free truth and measured columns of the loaded samples of apps lo..hi-1."""

@@ -189,7 +189,7 @@ def band_comparison(curves: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
 def fuzzy_membership(fuzzy: dict[str, dict]) -> bytes:
-    """Membership function of the fuzzy P(stable) per model, with its bootstrap interval.
+    """Membership function of the fuzzy P(stable) per model, with its sampling interval.
 
     ``fuzzy`` maps a label to {"alpha" (m,), "lower" (m,), "upper" (m,),
     "ci": (lo, hi) or None}; the cut at alpha is [lower, upper].
@@ -209,7 +209,7 @@ def fuzzy_membership(fuzzy: dict[str, dict]) -> bytes:
         if ci is not None:
             y = -0.06 - 0.05 * k
             ax.plot(ci, [y, y], color=color, lw=4, alpha=0.6, solid_capstyle="butt",
-                    label=f"{label} 95 % bootstrap CI of nominal")
+                    label=f"{label} 95 % sampling interval of nominal")
     ax.set_xlabel("P(stable)")
     ax.set_ylabel("membership \u03b1")
     ax.set_ylim(-0.06 - 0.05 * len(fuzzy), 1.05)
@@ -217,6 +217,29 @@ def fuzzy_membership(fuzzy: dict[str, dict]) -> bytes:
     pad = 0.05 * max(hi_x - lo_x, 0.02)
     ax.set_xlim(max(0.0, lo_x - pad), min(1.0, hi_x + pad))
     ax.set_title("P(stable) as a fuzzy number")
+    ax.legend(fontsize=8, loc="upper left")
+    return _png(fig)
+
+
+def sampling_se(sampling: dict[str, dict]) -> bytes:
+    """Bootstrap standard error of P(stable) against the block length, per model, with the
+    chosen block length and the sequence model's standard error (``results.MODEL.sampling``)."""
+    fig = _figure(7.0, 4.0)
+    ax = fig.add_subplot()
+    for color, (label, s) in zip(_MODEL_COLORS, sampling.items()):
+        curve = s["se_by_block_length"]
+        b, se = np.asarray(curve["block_length"]), 100.0 * np.asarray(curve["std"])
+        ax.plot(b, se, color=color, marker="o", ms=4, lw=1.5, label=f"{label}: block bootstrap")
+        boot = s["bootstrap"]
+        ax.plot([boot["block_length"]], [100.0 * boot["std"]], color=color, marker="o", ms=10, mfc="none")
+        model = s["model"]
+        if model.get("available"):
+            ax.axhline(100.0 * model["std"], color=color, ls="--", lw=1.2,
+                       label=f"{label}: sequence model (memory {model['memory']:g})")
+    ax.set_xscale("log", base=2)
+    ax.set_xlabel("block length [applications]")
+    ax.set_ylabel("standard error of P(stable) [pp]")
+    ax.set_title("Sampling uncertainty against the block length")
     ax.legend(fontsize=8, loc="upper left")
     return _png(fig)
 

@@ -24,7 +24,7 @@ _BASE_COLUMNS = ["model", "application", "status", "strategy", "reason", "mu_mea
 _TAIL_COLUMNS = ["max_re_nominal", "max_re_min", "max_re_max", "stable_nominal"]
 #: names of the files a study writes (figures per model carry the model name)
 OUTPUT_PATTERNS = ("summary.json", "applications.csv", "report.html", "mean_cof_histogram.png", "cdf_*.png",
-                   "parameters_*.png", "bias_*.png", "comparison_*.png", "fuzzy_p_stable.png",
+                   "parameters_*.png", "bias_*.png", "comparison_*.png", "fuzzy_p_stable.png", "sampling_se.png",
                    "time_scale_*.png", "reference_sensitivity_*.png", "stability_map_*.png", ".*.tmp")
 
 
@@ -205,14 +205,22 @@ def build_figures(result) -> list[FigureItem]:
     fz = {}
     for ms in models.values():
         s = ms.summary
-        ci = s["bootstrap"]["nominal"]
+        ci = s["sampling"]
         fz[ms.label] = {"alpha": s["fuzzy"]["alpha"], "lower": s["fuzzy"]["lower"],
                         "upper": s["fuzzy"]["upper"], "ci": (ci["lo"], ci["hi"])}
     items.append(FigureItem(
         "fuzzy_p_stable.png", "P(stable) as a fuzzy number",
         "Membership function of P(stable) from the α-cuts of the model-error bands (transformation-method "
-        "grid over each band); bars: bootstrap confidence interval of the nominal value from the finite "
-        "number of applications.", F.fuzzy_membership(fz)))
+        "grid over each band); bars: the sampling interval of the nominal value from the finite, serially "
+        "dependent sequence of applications (the wider of block bootstrap and sequence model).",
+        F.fuzzy_membership(fz)))
+    items.append(FigureItem(
+        "sampling_se.png", "Standard error of P(stable) against the bootstrap block length",
+        "Moving-block bootstrap standard error at fixed block lengths (points), the block length the study "
+        "chose (ring) and the sequence model's standard error (dashed). A curve that still rises at the "
+        "longest blocks is memory comparable to the sequence: there the bootstrap alone understates the "
+        "interval and the sequence model sets the headline.",
+        F.sampling_se({ms.label: ms.summary["sampling"] for ms in models.values()})))
     return items
 
 

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import bootstrap, cdf, fuzzy
+from . import bootstrap, cdf, fuzzy, longrun, sampling
 from .executor import Executor, chunks
 from .progress import Stages
 from .. import registry
@@ -239,11 +239,13 @@ def _mark_without_scale(records: list[AppRecord], scale: np.ndarray) -> None:
             rec.reason = "no scale factor: the application's mean matched quantity is not positive"
 
 
-def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | None = None) -> dict:
+def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | None = None,
+               design: np.ndarray | None = None) -> dict:
     """The summary.json entry of one model: P(stable) nominal/min/max, the fuzzy alpha-cuts
     with the corner check, the bootstrap intervals, moments of max Re, band widths.
-    ``block``: the procedure's block length and the series that set it
-    (:func:`procedure_block_length`); None chooses it from this model's curves alone."""
+    ``block``: the model's block length and the series that set it
+    (:func:`model_block_length`); None chooses it from this model's curves alone. ``design``
+    (n, k): the applications' design covariates for the sequence model (:func:`.longrun.design_features`)."""
     valid = np.isfinite(ms.nominal)
     g = ms.grid
     lo, hi = g.envelope(ms.values[valid])
@@ -292,6 +294,7 @@ def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | No
                       "lag1_autocorrelation": meta["lag1_autocorrelation"]["nominal"],
                       "lag1_autocorrelation_indicator": meta["lag1_autocorrelation_indicator"]["nominal"],
                       "block_length_from": (block[1] if block is not None else "this model's curves") or None},
+        "sampling": sampling.interval(ms.nominal, boot["nominal"], meta, opts.ci_level, opts.seed, design),
         "max_real": {"nominal": cdf.moments(ms.nominal), "min": cdf.moments(ms.lower),
                      "max": cdf.moments(ms.upper)},
         "band": band,
@@ -299,33 +302,29 @@ def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | No
     }
 
 
-def procedure_series(studies: dict) -> dict:
-    """Every per-application series of the procedure the block length is chosen from:
-    per model the max Re of its three curves and their stability indicators (usable
-    applications), and the measured COF summaries (mean, min, max of the smoothed
-    coefficient, the first model that has them), in procedure order."""
+def model_series(ms: ModelStudy) -> dict:
+    """The per-application series of one model the block length is chosen from: the max Re
+    of its three curves and their stability indicators (usable applications), and the
+    measured COF summaries of its own applications (mean, min, max of the smoothed
+    coefficient), in procedure order. Nothing of another model enters, so a model's interval
+    does not depend on which other models run."""
     out = {}
-    for name, ms in studies.items():
-        valid = np.isfinite(ms.nominal) & np.isfinite(ms.lower) & np.isfinite(ms.upper)
-        for curve, x in (("nominal", ms.nominal), ("min", ms.upper), ("max", ms.lower)):
-            out[f"{name} max Re ({curve})"] = x[valid]
-            out[f"{name} stable ({curve})"] = (x[valid] < 0.0).astype(np.float64)
+    valid = np.isfinite(ms.nominal) & np.isfinite(ms.lower) & np.isfinite(ms.upper)
+    for curve, x in (("nominal", ms.nominal), ("min", ms.upper), ("max", ms.lower)):
+        out[f"max Re ({curve})"] = x[valid]
+        out[f"stable ({curve})"] = (x[valid] < 0.0).astype(np.float64)
     for key in ("mu_mean", "mu_min", "mu_max"):
-        values = np.full(len(next(iter(studies.values())).records), np.nan)
-        for ms in studies.values():
-            for i, rec in enumerate(ms.records):
-                v = rec.coulomb.get(key)
-                if not np.isfinite(values[i]) and v is not None and np.isfinite(v):
-                    values[i] = v
-        out[f"measured {key}"] = values
+        out[f"measured {key}"] = np.array([np.nan if rec.coulomb.get(key) is None else rec.coulomb[key]
+                                           for rec in ms.records], dtype=np.float64)
     return out
 
 
-def procedure_block_length(studies: dict, opts: StudyOptions) -> tuple[float, str]:
-    """The block length of every model's bootstrap (one per procedure, :func:`.bootstrap.procedure_block_length`)."""
+def model_block_length(ms: ModelStudy, opts: StudyOptions) -> tuple[float, str]:
+    """The block length of one model's bootstrap (:func:`.bootstrap.procedure_block_length` of
+    :func:`model_series`), or the user's ``--block-length``."""
     if opts.block_length is not None:
         return float(opts.block_length), "--block-length"
-    return bootstrap.procedure_block_length(opts.bootstrap_method, procedure_series(studies))
+    return bootstrap.procedure_block_length(opts.bootstrap_method, model_series(ms))
 
 
 def _monte_carlo(ms: ModelStudy, opts: StudyOptions, executor: Executor, model_index: int, stages: Stages) -> dict:
@@ -375,7 +374,7 @@ def _comparison(summaries: dict, decomposition: dict | None = None) -> dict | No
     a, b = summaries[plain[0]], summaries[rich[0]]
     wa = a["p_stable"]["max"] - a["p_stable"]["min"]
     wb = b["p_stable"]["max"] - b["p_stable"]["min"]
-    ci = b["bootstrap"]["nominal"]
+    ci = b["sampling"]
     ratio = wa / wb if wb > 0 else float("inf")
     sentence = (
         f"Replacing the {a['label']} law by the {b['label']} law narrows the model-error interval of "
@@ -389,8 +388,7 @@ def _comparison(summaries: dict, decomposition: dict | None = None) -> dict | No
         sentence += " " + parts
     sentence += (
         f" With {b['n_applications']} applications the sampling uncertainty alone is {100 * ci['lo']:.1f} … "
-        f"{100 * ci['hi']:.1f} % ({100 * b['bootstrap']['level']:.0f} % {b['bootstrap']['method']} bootstrap "
-        "interval)"
+        f"{100 * ci['hi']:.1f} % ({100 * ci['level']:.0f} % interval, {ci['from']})"
         + (", wider than the model-error interval: more applications, not a better law, would sharpen "
            "this estimate further." if (ci["hi"] - ci["lo"]) > wb else ".")
     )
@@ -412,7 +410,7 @@ def _headline(summaries: dict, decomposition: dict | None = None) -> str:
     a constant law is beside it, which part of the difference is the definition of mu)."""
     name = max(summaries, key=lambda k: summaries[k]["friction_law_states"])
     r = summaries[name]
-    p, ci = r["p_stable"], r["bootstrap"]["nominal"]
+    p, ci = r["p_stable"], r["sampling"]
     text = (f"With the {r['label']} friction law, {100 * p['nominal']:.1f} % of the procedure's "
             f"{r['n_applications']} usable applications give a stable brake model "
             f"({100 * (1 - p['nominal']):.1f} % a self-excited, potentially squealing one) at the model's one "
@@ -426,8 +424,8 @@ def _headline(summaries: dict, decomposition: dict | None = None) -> str:
                  f"measured COF) and {d['friction_dynamics']:+.1f} from the friction dynamics.")
     text += (f" The law's model error alone, all else fixed, spans {100 * p['min']:.1f} % to "
              f"{100 * p['max']:.1f} %; the finite, serially correlated sequence of applications gives a "
-             f"{100 * r['bootstrap']['level']:.0f} % confidence interval of "
-             f"{100 * ci['lo']:.1f} … {100 * ci['hi']:.1f} % ({r['bootstrap']['method']} bootstrap).")
+             f"{100 * ci['level']:.0f} % confidence interval of "
+             f"{100 * ci['lo']:.1f} … {100 * ci['hi']:.1f} % ({ci['from']}; {ci['why']}).")
     return text
 
 
@@ -476,8 +474,8 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
             ms.source = sources[n]
     _require_usable(studies, path)
     with stages.stage("statistics"):
-        block = procedure_block_length(studies, options)
-        summaries = {n: _summarise(ms, options, block) for n, ms in studies.items()}
+        design = longrun.design_features([a.normal_force for a in apps], [a.velocity for a in apps])
+        summaries = {n: _summarise(ms, options, model_block_length(ms, options), design) for n, ms in studies.items()}
         for n, ms in studies.items():
             ms.summary = summaries[n]
             if n in scales:

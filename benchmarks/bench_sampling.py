@@ -1,0 +1,181 @@
+"""Calibration of the sampling interval of P(stable) on procedures with different memory.
+
+Four generators of the same AK-Master-type procedure (the built-in synthetic one), which
+differ only in how the friction level remembers earlier applications:
+
+* ``default``: the generator as shipped (patch memory AR(1) with lag-1 correlation 0.97);
+* ``drift``: plus a slow AR(1) drift of the friction level with a memory of about 100
+  applications (``[model_error] level_sigma = 0.03, level_correlation = 0.99``);
+* ``regimes``: plus alternating fade / recovery blocks of 20-50 applications in which the
+  level drops by 4 % (``regime_amplitude = 0.04``);
+* ``independent``: no memory between applications (``memory_sigma = 0``, no COF drift).
+
+For every generator and seed the whole study runs once (``--run``; the arrays each
+estimator needs are saved to ``--store``); ``--analyse`` then compares, per generator and
+model, the spread of the nominal P(stable) over the seeds with the mean standard error each
+method reports (block bootstrap, sequence model, the headline = the wider) and the coverage
+of their 95 % intervals of the mean P(stable) over all stored seeds of that generator.
+Calibrated: ratio spread / mean s.e. in [0.8, 1.25] and coverage 90-98 %. The standard error
+of the spread over K seeds is ``sd / sqrt(2 (K - 1))``: 20 seeds pin the ratio to about
++-16 %. Thresholds are chosen on seeds 0-19 and reported on seeds 100-119.
+
+Usage (from the repository root)::
+
+    python benchmarks/bench_sampling.py --run --generators default,drift --seeds 0-19 --store /tmp/sampling
+    python benchmarks/bench_sampling.py --analyse --store /tmp/sampling --seeds 100-119
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ACCEPT_RATIO = (0.8, 1.25)
+ACCEPT_COVER = (0.90, 0.98)
+GENERATORS = {
+    "default": {},
+    "drift": {"level_sigma": 0.03, "level_correlation": 0.99},
+    "regimes": {"regime_amplitude": 0.04, "regime_min": 20, "regime_max": 50},
+    "independent": {"memory_sigma": 0.0},
+}
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0-19"`` or ``"0,3,7"`` (or a mix) -> sorted unique seeds."""
+    seeds: set[int] = set()
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        a, _, b = part.partition("-")
+        seeds.update(range(int(a), int(b or a) + 1))
+    return sorted(seeds)
+
+
+def procedure(generator: str):
+    """The built-in procedure with the generator's ``[model_error]`` (and noise) settings."""
+    from modelgen.data.procfile import load_procedure
+
+    spec = load_procedure()
+    settings = GENERATORS[generator]
+    spec = dataclasses.replace(spec, model_error=dataclasses.replace(spec.model_error, **settings))
+    if generator == "independent":
+        spec = dataclasses.replace(spec, noise=dataclasses.replace(spec.noise, mu_drift=0.0))
+    return spec
+
+
+def run_one(generator: str, seed: int, models: tuple, store: Path) -> dict:
+    """Synthesise one procedure, run the study, save what the estimators need."""
+    from modelgen.data import open_procedure, synthesize
+    from modelgen.uq.longrun import design_features
+    from modelgen.uq.study import StudyOptions, run_study
+
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix=f"modelgen-sampling-{generator}-{seed}-") as tmp:
+        path = Path(tmp) / "procedure.parquet"
+        synthesize(path, seed=seed, procedure=procedure(generator))
+        result = run_study(path, options=StudyOptions(models=models, n_boot=1000, seed=0, extremes_check=False,
+                                                      identification_draws=0, sweeps=False))
+        apps = list(open_procedure(path).applications())
+        design = design_features([a.normal_force for a in apps], [a.velocity for a in apps])
+    arrays, meta = {}, {"generator": generator, "seed": seed, "models": {}}
+    for name, ms in result.models.items():
+        arrays[f"{name}__nominal"] = ms.nominal
+        s = ms.summary
+        meta["models"][name] = {"p": s["p_stable"]["nominal"], "bootstrap": s["sampling"]["bootstrap"],
+                                "model": s["sampling"]["model"], "headline": {k: s["sampling"][k] for k in
+                                                                              ("lo", "hi", "std", "from")}}
+    arrays["design"] = design
+    np.savez(store / f"{generator}-{seed}.npz", **arrays)
+    (store / f"{generator}-{seed}.json").write_text(json.dumps(meta, default=float))
+    return {"seconds": time.perf_counter() - t0, **{n: m["p"] for n, m in meta["models"].items()}}
+
+
+def _reestimate(store: Path, gen: str, seed: int, name: str, row: dict) -> dict:
+    """The stored run's row with the sequence model and headline of the current code."""
+    from modelgen.uq import longrun
+
+    arrays = np.load(store / f"{gen}-{seed}.npz")
+    model = longrun.long_run(arrays[f"{name}__nominal"], seed=0, design=arrays["design"])
+    boot = row["bootstrap"]
+    wider = model.available and (model.hi - model.lo) > (boot["hi"] - boot["lo"])
+    headline = {"lo": model.lo, "hi": model.hi, "std": model.std} if wider else boot
+    return {**row, "model": {"lo": model.lo, "hi": model.hi, "std": model.std}, "headline": headline}
+
+
+def analyse(store: Path, generators: list[str], seeds: list[int]) -> dict:
+    """The calibration table from the stored runs (truth: mean P over every stored seed)."""
+    out = {}
+    for gen in generators:
+        runs = {}
+        for f in sorted(store.glob(f"{gen}-*.json")):
+            runs[int(f.stem.rsplit("-", 1)[1])] = json.loads(f.read_text())
+        if not runs:
+            continue
+        for name in next(iter(runs.values()))["models"]:
+            truth = float(np.mean([r["models"][name]["p"] for r in runs.values()]))
+            rows = [_reestimate(store, gen, s, name, runs[s]["models"][name]) for s in seeds if s in runs]
+            if len(rows) < 2:
+                continue
+            p = np.array([r["p"] for r in rows])
+            sd = float(p.std(ddof=1))
+            entry = {"k": len(rows), "truth": truth, "p_mean": float(p.mean()), "spread": sd,
+                     "spread_se": sd / math.sqrt(2 * (len(rows) - 1)), "methods": {}}
+            for method in ("bootstrap", "model", "headline"):
+                se = np.array([r[method]["std"] for r in rows], dtype=float)
+                lo = np.array([r[method]["lo"] for r in rows], dtype=float)
+                hi = np.array([r[method]["hi"] for r in rows], dtype=float)
+                entry["methods"][method] = {"mean_se": float(np.nanmean(se)), "ratio": sd / float(np.nanmean(se)),
+                                            "cover": float(np.mean((lo <= truth) & (truth <= hi)))}
+            out[f"{gen} / {name}"] = entry
+    return out
+
+
+def print_table(table: dict, seeds: list[int]) -> None:
+    print(f"calibration of the sampling interval of P(stable), seeds {seeds[0]}..{seeds[-1]}: ratio = spread of "
+          f"P over the seeds / mean reported s.e. (accepted {ACCEPT_RATIO[0]}..{ACCEPT_RATIO[1]}), cover = share "
+          f"of 95 % intervals holding the mean P (accepted {ACCEPT_COVER[0]:.2f}..{ACCEPT_COVER[1]:.2f})")
+    print(f"{'generator / model':<38}{'k':>3}{'P mean':>8}{'spread':>8}  "
+          + "".join(f"{m + ' se/ratio/cover':>28}" for m in ("bootstrap", "model", "headline")))
+    for key, e in table.items():
+        cells = "".join(f"{100 * m['mean_se']:>10.2f}{m['ratio']:>8.2f}{m['cover']:>8.2f}  "
+                        for m in e["methods"].values())
+        print(f"{key:<38}{e['k']:>3}{e['p_mean']:>8.3f}{100 * e['spread']:>8.2f}  {cells}")
+    verdicts = [m["ratio"] for e in table.values() for k, m in e["methods"].items() if k == "headline"]
+    ok = all(ACCEPT_RATIO[0] <= r <= ACCEPT_RATIO[1] for r in verdicts)
+    print(f"headline ratios {'all' if ok else 'NOT all'} in {ACCEPT_RATIO}")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--run", action="store_true", help="run the studies and store their arrays")
+    parser.add_argument("--analyse", action="store_true", help="print the calibration table of the stored runs")
+    parser.add_argument("--generators", default=",".join(GENERATORS))
+    parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("100-119"))
+    parser.add_argument("--models", default="hoffmann_coulomb,hoffmann_ostermeyer")
+    parser.add_argument("--store", type=Path, required=True, help="folder of the stored runs")
+    args = parser.parse_args()
+    generators = [g for g in args.generators.split(",") if g]
+    unknown = set(generators) - set(GENERATORS)
+    if unknown:
+        parser.error(f"unknown generator(s) {sorted(unknown)}; known: {', '.join(GENERATORS)}")
+    args.store.mkdir(parents=True, exist_ok=True)
+    if args.run:
+        for seed in args.seeds:
+            for gen in generators:
+                if (args.store / f"{gen}-{seed}.json").exists():
+                    continue
+                res = run_one(gen, seed, tuple(args.models.split(",")), args.store)
+                print(f"bench_sampling: {gen} seed {seed}: {res}", file=sys.stderr, flush=True)
+    if args.analyse:
+        print_table(analyse(args.store, generators, args.seeds), args.seeds)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
