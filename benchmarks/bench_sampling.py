@@ -108,6 +108,31 @@ def _reestimate(store: Path, gen: str, seed: int, name: str, row: dict) -> dict:
     return {**row, "model": {"lo": model.lo, "hi": model.hi, "std": model.std}, "headline": headline}
 
 
+def run_fast(generator: str, seed: int, store: Path) -> dict:
+    """The constant-coefficient model without the file round trip: each application's margin is
+    the Coulomb model's max Re at the application's mean measured COF (what the study's
+    constant law identifies, without the TV smoothing), from the procedure generated in memory."""
+    import modelgen
+    from modelgen.data.synth import generate
+    from modelgen.uq import bootstrap, longrun, sampling
+
+    t0 = time.perf_counter()
+    proc = generate(seed=seed, procedure=procedure(generator))
+    mu = proc.measured["mu"].mean(axis=1)
+    margins = np.asarray(modelgen.load_model("hoffmann_coulomb").evaluator("numpy").max_real({"mu": mu}), float)
+    design = longrun.design_features(list(proc.measured["normal_force"]), list(proc.measured["velocity"]))
+    boot = bootstrap.bootstrap_p_stable({"nominal": margins}, n_boot=1000, seed=0)
+    meta = boot.pop("_meta")
+    s = sampling.interval(margins, boot["nominal"], meta, 0.95, 0, design)
+    np.savez(store / f"{generator}-{seed}.npz", hoffmann_coulomb__nominal=margins, design=design)
+    row = {"p": boot["nominal"]["estimate"], "bootstrap": s["bootstrap"] | {"lo": boot["nominal"]["lo"],
+                                                                           "hi": boot["nominal"]["hi"]},
+           "model": s["model"], "headline": {k: s[k] for k in ("lo", "hi", "std", "from")}}
+    (store / f"{generator}-{seed}.json").write_text(json.dumps({"generator": generator, "seed": seed,
+                                                                "models": {"hoffmann_coulomb": row}}, default=float))
+    return {"seconds": time.perf_counter() - t0, "hoffmann_coulomb": row["p"]}
+
+
 def analyse(store: Path, generators: list[str], seeds: list[int]) -> dict:
     """The calibration table from the stored runs (truth: mean P over every stored seed)."""
     out = {}
@@ -159,6 +184,8 @@ def main() -> int:
     parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("100-119"))
     parser.add_argument("--models", default="hoffmann_coulomb,hoffmann_ostermeyer")
     parser.add_argument("--store", type=Path, required=True, help="folder of the stored runs")
+    parser.add_argument("--fast", action="store_true", help="the constant-coefficient model from the procedure in "
+                        "memory (mean measured COF per application) instead of the whole study")
     args = parser.parse_args()
     generators = [g for g in args.generators.split(",") if g]
     unknown = set(generators) - set(GENERATORS)
@@ -170,7 +197,8 @@ def main() -> int:
             for gen in generators:
                 if (args.store / f"{gen}-{seed}.json").exists():
                     continue
-                res = run_one(gen, seed, tuple(args.models.split(",")), args.store)
+                res = (run_fast(gen, seed, args.store) if args.fast
+                       else run_one(gen, seed, tuple(args.models.split(",")), args.store))
                 print(f"bench_sampling: {gen} seed {seed}: {res}", file=sys.stderr, flush=True)
     if args.analyse:
         print_table(analyse(args.store, generators, args.seeds), args.seeds)

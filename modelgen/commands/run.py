@@ -47,6 +47,9 @@ from .reading import read_options, reader_options
               show_default=True, help="Draws per application propagating the parameter covariance to max Re (0 = off).")
 @click.option("--sweeps/--no-sweeps", "sweeps", default=True, show_default=True,
               help="P(stable) over a range of reference load-speed levels and of friction time scales.")
+@click.option("--brake-frequency", "brake_frequency", type=opt.BRAKE_FREQUENCY, default=None, metavar="HZ",
+              help="Squeal frequency of the brake the model stands for: places the friction law's physical time "
+                   "scale on the time-scale sweep (default: the squeal band 1-16 kHz).")
 @click.option("--backend", type=click.Choice(["auto", "c", "numpy", "reference"]), default="auto",
               show_default=True, help="Evaluator of the eigenvalues.")
 @click.option("--refine", is_flag=True,
@@ -69,9 +72,9 @@ from .reading import read_options, reader_options
               help="Matrix models: points per axis of the stability map (0: no map).")
 @click.option("--quiet", is_flag=True, help="No progress output.")
 def command(data, columns, models, out_dir, seed, workers, scheduler, scheduler_timeout, mc, alphas, n_boot,
-            bootstrap_method, block_length, operating_point, extremes_check, identification_draws, sweeps, backend,
-            refine, fit_strategy, contact, max_gap, force_offset, assignments, ranges, fe_solver, fe_checks, fe_map,
-            quiet):
+            bootstrap_method, block_length, operating_point, extremes_check, identification_draws, sweeps,
+            brake_frequency, backend, refine, fit_strategy, contact, max_gap, force_offset, assignments, ranges,
+            fe_solver, fe_checks, fe_map, quiet):
     """Probability of stability of the brake model per friction model, as a fuzzy number.
 
     Identifies each friction law per application, propagates the aleatory spread (empirical
@@ -104,7 +107,8 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, scheduler_
                            bootstrap_method=bootstrap_method, mc=mc, backend=backend,
                            fit_options=fit_options or None, read_options=reading,
                            block_length=block_length, operating_point=operating_point, extremes_check=extremes_check,
-                           identification_draws=identification_draws, sweeps=sweeps, fe=fe)
+                           identification_draws=identification_draws, sweeps=sweeps, fe=fe,
+                           brake_frequency=brake_frequency)
     check_matrix_options({name: registry.model(given) for name, given in loaded.items()}, options)
     stages = Stages(quiet=quiet)
     with StagedFolder(out_dir, replaceable=is_output_file) as staging:

@@ -258,14 +258,27 @@ def time_scale_sweep(title: str, sweep: dict) -> bytes:
     mr = {k: np.asarray([np.nan if v is None else v for v in sweep["max_real"][k]], dtype=np.float64)
           for k in ("median", "q05", "q95")}
     ax_p.semilogx(f, p, marker="o", color=_COLORS["nominal"], lw=1.8, label="dynamic law")
+    phys_band = (sweep.get("physical_time_scale") or {}).get("factor_band")
+    if phys_band:
+        f_lo = min(float(f.min()), phys_band[0] / 2.0)
+        ax_p.set_xlim(f_lo, float(f.max()) * 2.0)
+        ax_r.set_xlim(f_lo, float(f.max()) * 2.0)
     ax_r.fill_between(f, mr["q05"], mr["q95"], color=_COLORS["min"], alpha=0.25, label="5-95 % of applications")
     ax_r.semilogx(f, mr["median"], marker="o", color=_COLORS["nominal"], lw=1.8, label="median")
     frozen = sweep.get("frozen_limit")
-    mode = (frozen or {}).get("mode_frequency_hz")
-    if mode:
-        # where a brake squealing at 1 kHz would sit with the same law: f = mode frequency / 1 kHz
-        ax_p.annotate(f"1 kHz squeal mode: f ≈ {mode / 1000.0:.1e}", xy=(0.02, 0.93), xycoords="axes fraction",
-                      fontsize=7, color="0.3")
+    phys = sweep.get("physical_time_scale") or {}
+    if phys.get("available"):
+        lo, hi = phys["factor_band"]
+        for ax in (ax_p, ax_r):
+            ax.axvspan(lo, hi, color="0.85", alpha=0.6, lw=0,
+                       label=f"physical time scale, brake squealing at "
+                             f"{phys['squeal_band_hz'][0] / 1e3:g}-{phys['squeal_band_hz'][1] / 1e3:g} kHz")
+        ax_p.plot(phys["factor_band"], phys["p_stable_band"], ls="none", marker="s", ms=4, color="0.3")
+        if phys.get("factor"):
+            ax_p.plot([phys["factor"]], [phys["p_stable"]], ls="none", marker="D", ms=6, color="0.1")
+            for ax in (ax_p, ax_r):
+                ax.axvline(phys["factor"], color="0.2", lw=1.2, ls="-.",
+                           label=f"this brake ({phys['brake_frequency_hz']:g} Hz): f = {phys['factor']:.2g}")
     if frozen:
         ax_p.axhline(frozen["p_stable"], color=_COLORS["max"], ls="--", lw=1.2,
                      label=f"frozen friction (constant μ₀): {frozen['p_stable']:.3f}")

@@ -55,8 +55,9 @@ def run_addons(studies: dict, sims: dict, options, stages: Stages) -> dict:
     if options.sweeps:
         with stages.stage("sweeps"):
             for name in symbolic:
-                _sweeps(symbolic, name, sims.get(name), frozen.get(name, Frozen()), options.backend)
-    return {"decomposition": _decomposition(symbolic, frozen, options.backend), "frozen": frozen}
+                _sweeps(symbolic, name, sims.get(name), frozen.get(name, Frozen()), options.backend,
+                        _brake_frequency(symbolic[name], options))
+    return {"decomposition": _decomposition(symbolic, frozen, sims, options), "frozen": frozen}
 
 
 #: why the add-ons that re-evaluate the generated evaluator are not run for a matrix model
@@ -94,7 +95,8 @@ def _checks(ms, index: int, options, stages: Stages) -> None:
             ms.columns.update(columns)
 
 
-def _sweeps(studies: dict, name: str, sim, frozen: Frozen, backend: str) -> None:
+def _sweeps(studies: dict, name: str, sim, frozen: Frozen, backend: str,
+            brake_frequency: tuple[float | None, str] = (None, "")) -> None:
     ms = studies[name]
     if sim is not None:
         ms.summary["reference_sensitivity"] = operating.reference_sweep(ms, sim, backend)
@@ -104,8 +106,17 @@ def _sweeps(studies: dict, name: str, sim, frozen: Frozen, backend: str) -> None
     elif sweep.get("available"):
         freq = decomposition.dominant_frequency(studies[frozen.plain], frozen.mu0, backend)
         freq = freq[np.isfinite(freq) & np.isfinite(ms.nominal)]
-        sweep["frozen_limit"]["mode_frequency_hz"] = float(np.median(freq)) if freq.size else None
+        mode = float(np.median(freq)) if freq.size else None
+        sweep["frozen_limit"]["mode_frequency_hz"] = mode
+        brake_hz, source = brake_frequency
+        sweep["physical_time_scale"] = operating.physical_time_scale(ms, _scale(ms), backend, mode, brake_hz, source)
     ms.summary["time_scale_sweep"] = sweep
+
+
+def _brake_frequency(ms, options) -> tuple[float | None, str]:
+    """The squeal frequency (Hz) of the brake the model stands for: ``--brake-frequency``, else None."""
+    value = getattr(options, "brake_frequency", None)
+    return (float(value), "--brake-frequency") if value is not None else (None, "")
 
 
 def _scale(ms) -> np.ndarray:
@@ -147,13 +158,38 @@ def _frozen_source(studies: dict, name: str, f: Frozen) -> str:
             f"coefficient mu_0 of each application: the limit of slow friction dynamics")
 
 
-def _decomposition(studies: dict, frozen: dict, backend: str) -> dict | None:
+def _decomposition(studies: dict, frozen: dict, sims: dict, options) -> dict | None:
     plain, rich = plain_and_rich(studies)
     if plain is None or rich is None:
         return None
+    backend = options.backend
     f = frozen.get(rich, Frozen())
     if f.max_re is None or f.plain != plain:
         max_re, _, reason = decomposition.frozen_limit(studies[plain], studies[rich], backend)
     else:
         max_re, reason = f.max_re, ""
-    return decomposition.decompose(studies[plain], studies[rich], max_re, reason)
+    own = _own_level_limit(studies[plain], studies[rich], sims.get(rich), backend) if max_re is not None else None
+    ms = studies[rich]
+    return decomposition.decompose(studies[plain], ms, max_re, reason, own_level=own,
+                                   block_length=float(ms.summary.get("bootstrap", {}).get("block_length", 1.0)),
+                                   seed=options.seed, level=options.ci_level)
+
+
+def _own_level_limit(plain, rich, sim, backend: str) -> np.ndarray | None:
+    """The constant law at ``rich``'s ``mu_0`` with every application's law read at its own
+    load-speed level (similarity factor ``q_model / q_i``); None when the law needs no map
+    (then there is no similarity part) or the study already maps per application."""
+    from ..data import scaling
+    from .tasks import law_of
+
+    if sim is None or sim.q_model is None or sim.choice == "per-application":
+        return None
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(np.isfinite(sim.q_applications) & (sim.q_applications > 0),
+                     sim.q_model / sim.q_applications, np.nan)
+    from .. import registry
+
+    law = law_of(registry.model(rich.source or rich.name))
+    params = scaling.to_model_units(operating.nominal_parameters(rich), s, law)
+    max_re, _, _ = decomposition.frozen_limit(plain, rich, backend, params_model=params)
+    return max_re

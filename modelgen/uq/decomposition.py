@@ -62,10 +62,13 @@ def dominant_frequency(plain, mu0, backend: str) -> np.ndarray:
     return out
 
 
-def frozen_limit(plain, rich, backend: str) -> tuple[np.ndarray | None, np.ndarray | None, str]:
+def frozen_limit(plain, rich, backend: str, params_model: dict | None = None
+                 ) -> tuple[np.ndarray | None, np.ndarray | None, str]:
     """max Re (n,) of the constant-coefficient study ``plain``'s model at ``rich``'s ``mu_0``.
 
-    ``plain``/``rich``: :class:`~.study.ModelStudy` of the constant and the dynamic law.
+    ``plain``/``rich``: :class:`~.study.ModelStudy` of the constant and the dynamic law;
+    ``params_model``: ``rich``'s law parameters in model units to use instead of its own
+    (name -> (n,)), e.g. mapped with another similarity factor.
     Returns ``(max_re (n,), mu_0 (n,), reason)`` over ``rich``'s applications (NaN where
     ``rich`` has no usable law), or ``(None, None, reason)`` when the pair does not allow it.
     """
@@ -80,7 +83,8 @@ def frozen_limit(plain, rich, backend: str) -> tuple[np.ndarray | None, np.ndarr
     mu0 = np.full(rich.nominal.size, np.nan)
     out = np.full(rich.nominal.size, np.nan)
     if usable.any():
-        params = {k: v[usable] for k, v in rich.params_model.items()}
+        source = rich.params_model if params_model is None else params_model
+        params = {k: np.asarray(v, dtype=np.float64)[usable] for k, v in source.items()}
         mu0[usable] = steady_coefficient(rich.source or rich.name, params, backend)
         ok = usable & np.isfinite(mu0)
         if ok.any():
@@ -91,54 +95,136 @@ def frozen_limit(plain, rich, backend: str) -> tuple[np.ndarray | None, np.ndarr
     return out, mu0, ""
 
 
-def decompose(plain, rich, frozen: np.ndarray | None, reason: str = "") -> dict:
-    """``comparison.decomposition``: the shift of P(stable) from ``plain`` to ``rich`` split in two.
+#: bootstrap resamples of the decomposition's intervals
+N_BOOT = 2000
+
+
+def smoothing_bandwidth(*curves) -> float:
+    """Bandwidth (1/s) of the smoothed stability indicator ``Phi(-m / h)``: Silverman's rule on the
+    pooled margins of the curves (their finite values)."""
+    x = np.concatenate([np.asarray(c, dtype=np.float64)[np.isfinite(c)] for c in curves])
+    if x.size < 2:
+        return float("nan")
+    iqr = float(np.subtract(*np.percentile(x, [75, 25])))
+    spread = min(float(np.std(x, ddof=1)), iqr / 1.349) if iqr > 0 else float(np.std(x, ddof=1))
+    return 1.06 * spread * x.size ** -0.2 if spread > 0 else float("nan")
+
+
+def _parts(levels: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Per-application contributions (n,) of each part from the indicator-like levels of the
+    four evaluations (constant law at its own mu, at mu_0 read at the application's own
+    level, at mu_0 mapped as the study maps it, dynamic law)."""
+    a, b1, b2, c = (levels[k] for k in ("own", "steady", "mapped", "rich"))
+    return {"steady_state_mu": b1 - a, "similarity_extrapolation": b2 - b1, "friction_dynamics": c - b2}
+
+
+def _intervals(per_app: dict[str, np.ndarray], block_length: float, seed: int, level: float) -> dict:
+    """Moving-block bootstrap of the mean of each part's per-application contributions (pp)."""
+    from . import bootstrap
+
+    names = list(per_app)
+    values = np.vstack([per_app[k] for k in names])                 # (parts, n)
+    n = values.shape[1]
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0xDEC0]))
+    idx = bootstrap.resample_indices(rng, n, N_BOOT, "moving-block", max(1.0, block_length))
+    draws = 100.0 * values[:, idx].mean(axis=2)                      # (parts, n_boot)
+    tail = 50.0 * (1.0 - level)
+    out = {}
+    for name, row in zip(names, draws):
+        lo, hi = np.percentile(row, [tail, 100.0 - tail])
+        out[name] = {"lo": float(lo), "hi": float(hi), "std": float(row.std(ddof=1))}
+    return out
+
+
+def decompose(plain, rich, frozen: np.ndarray | None, reason: str = "", own_level: np.ndarray | None = None,
+              block_length: float = 1.0, seed: int = 0, level: float = 0.95) -> dict:
+    """``comparison.decomposition``: the shift of P(stable) from ``plain`` to ``rich`` split in parts.
 
     ``plain``/``rich``: the two :class:`~.study.ModelStudy` (same applications, same
-    order); ``frozen`` (n,): :func:`frozen_limit`'s max Re (None: not available, with
-    ``reason``). Parts in percentage points over the applications usable in all three
-    evaluations; they sum to ``total`` exactly.
+    order); ``frozen`` (n,): :func:`frozen_limit`'s max Re, the constant law at the dynamic
+    law's ``mu_0`` as the study maps it to the model (None: not available, with
+    ``reason``); ``own_level`` (n,): the same with each application's law read at its own
+    load-speed level (the per-application similarity factor; None: the study's mapping,
+    so the similarity part is zero). Parts in percentage points over the applications
+    usable in every evaluation, they sum to ``total`` exactly:
+
+    * ``steady_state_mu``: the constant law at the law's steady state ``mu_0`` at the
+      application's own level instead of at the application's mean measured COF;
+    * ``similarity_extrapolation``: ``mu_0`` carried from the application's own level to
+      the model's operating point by the law file's ``[similarity]`` as the study maps it;
+    * ``friction_dynamics``: the law's states coupled to the mechanics;
+    * ``mu_definition`` = the first two together (the former two-part split).
+
+    Each part has a moving-block bootstrap interval (``intervals``, ``block_length`` of the
+    dynamic law's study) and a smoothed, margin-based estimate beside the count
+    (``smoothed``: the indicator replaced by ``Phi(-max Re / h)``), which does not jump with
+    single verdict flips.
     """
     if frozen is None:
         return {"available": False, "reason": reason}
+    from scipy.special import ndtr
+
     a, c = np.asarray(plain.nominal, dtype=np.float64), np.asarray(rich.nominal, dtype=np.float64)
-    b = np.asarray(frozen, dtype=np.float64)
-    common = np.isfinite(a) & np.isfinite(b) & np.isfinite(c)
+    b2 = np.asarray(frozen, dtype=np.float64)
+    b1 = b2 if own_level is None else np.asarray(own_level, dtype=np.float64)
+    common = np.isfinite(a) & np.isfinite(b1) & np.isfinite(b2) & np.isfinite(c)
     n = int(common.sum())
     if n == 0:
         return {"available": False, "reason": "no application is usable for both models"}
-    sa, sb, sc = (x[common] < 0.0 for x in (a, b, c))
-    part_mu = (sb.astype(float) - sa) / n            # per-application contributions (n,)
-    part_dyn = (sc.astype(float) - sb) / n
-    mu_definition = 100.0 * float(part_mu.sum())
-    friction_dynamics = 100.0 * float(part_dyn.sum())
-    total = 100.0 * float((sc.astype(float) - sa).sum() / n)
-    mean = {k: float(np.mean(x[common])) for k, x in (("plain_at_own_mu", a), ("plain_at_mu0", b), ("rich", c))}
-    return {
-        "available": True, "unit": "percentage points",
-        "mu_definition": mu_definition, "friction_dynamics": friction_dynamics, "total": total,
-        "n_common": n, "models": [plain.name, rich.name],
-        "p_stable": {"plain_at_own_mu": float(sa.mean()), "plain_at_mu0": float(sb.mean()),
-                     "rich": float(sc.mean())},
-        "mean_max_real": mean,
-        "flips": {"mu_definition": {"to_stable": int(np.sum(sb & ~sa)), "to_unstable": int(np.sum(~sb & sa))},
-                  "friction_dynamics": {"to_stable": int(np.sum(sc & ~sb)), "to_unstable": int(np.sum(~sc & sb))}},
+    curves = {"own": a[common], "steady": b1[common], "mapped": b2[common], "rich": c[common]}
+    stable = {k: (v < 0.0).astype(np.float64) for k, v in curves.items()}
+    parts = _parts(stable)
+    h = smoothing_bandwidth(*curves.values())
+    smooth_parts = _parts({k: ndtr(-v / h) for k, v in curves.items()}) if np.isfinite(h) else None
+    out_parts = {k: 100.0 * float(v.mean()) for k, v in parts.items()}
+    total = 100.0 * float((stable["rich"] - stable["own"]).mean())
+    sa, sb1, sb2, sc = (stable[k].astype(bool) for k in ("own", "steady", "mapped", "rich"))
+    result = {
+        "available": True, "unit": "percentage points", **out_parts,
+        "mu_definition": out_parts["steady_state_mu"] + out_parts["similarity_extrapolation"],
+        "total": total, "n_common": n, "models": [plain.name, rich.name],
+        "p_stable": {"plain_at_own_mu": float(sa.mean()), "plain_at_mu0_own_level": float(sb1.mean()),
+                     "plain_at_mu0": float(sb2.mean()), "rich": float(sc.mean())},
+        "mean_max_real": {"plain_at_own_mu": float(curves["own"].mean()),
+                          "plain_at_mu0_own_level": float(curves["steady"].mean()),
+                          "plain_at_mu0": float(curves["mapped"].mean()), "rich": float(curves["rich"].mean())},
+        "flips": {"mu_definition": {"to_stable": int(np.sum(sb2 & ~sa)), "to_unstable": int(np.sum(~sb2 & sa))},
+                  "friction_dynamics": {"to_stable": int(np.sum(sc & ~sb2)), "to_unstable": int(np.sum(~sc & sb2))}},
+        "intervals": {**_intervals(parts, block_length, seed, level), "level": float(level),
+                      "block_length": float(block_length)},
+        "smoothed": None if smooth_parts is None else {
+            **{k: 100.0 * float(v.mean()) for k, v in smooth_parts.items()},
+            "bandwidth": h, "intervals": _intervals(smooth_parts, block_length, seed, level),
+            "method": "stability indicator replaced by Phi(-max Re / h), h by Silverman's rule on the pooled "
+                      "margins (1/s)"},
+        "similarity_split": own_level is not None,
         "reported_shift": 100.0 * (cdf.p_stable(c) - cdf.p_stable(a)),
-        "method": f"per application on the {n} applications usable for both models: {plain.label} at its own "
+        "method": f"per application on the {n} applications usable in every evaluation: {plain.label} at its own "
                   f"coefficient (the application's mean COF) -> {plain.label} at the {rich.label} law's "
-                  f"steady-state coefficient mu_0 at the model's operating point (mu_definition) -> the "
-                  f"{rich.label} law with its dynamics (friction_dynamics); the parts sum to the total",
+                  f"steady-state coefficient mu_0 at the application's own load-speed level (steady_state_mu) -> "
+                  f"mu_0 mapped to the model's operating point by the law's similarity (similarity_extrapolation) "
+                  f"-> the {rich.label} law with its dynamics (friction_dynamics); the parts sum to the total",
     }
+    return result
 
 
 def sentence(d: dict, plain_label: str, rich_label: str) -> str:
     """The comparison's words for the decomposition (empty when not available)."""
     if not d.get("available"):
         return ""
-    p = d["p_stable"]
+    p, ci = d["p_stable"], d["intervals"]
+
+    def part(key):
+        return f"{d[key]:+.1f} [{ci[key]['lo']:+.1f}, {ci[key]['hi']:+.1f}]"
+
     return (f"Of the {d['total']:+.1f} percentage points between the two models (on the {d['n_common']} "
             f"applications both can use), {d['mu_definition']:+.1f} come from the definition of μ: the "
             f"{plain_label} model at the {rich_label} law's steady-state coefficient μ₀ already gives "
             f"{100 * p['plain_at_mu0']:.1f} % instead of {100 * p['plain_at_own_mu']:.1f} % at the mean "
-            f"measured COF; the friction dynamics (the coupling of the law's states to the mechanics) "
-            f"contribute {d['friction_dynamics']:+.1f}.")
+            f"measured COF ({part('steady_state_mu')} from the steady-state μ₀ at each application's own level "
+            f"instead of its mean measured COF, {part('similarity_extrapolation')} from the similarity "
+            f"extrapolation to the model's operating point); the friction dynamics (the coupling of the law's "
+            f"states to the mechanics) contribute {part('friction_dynamics')} "
+            f"({100 * ci['level']:.0f} % block-bootstrap intervals"
+            + (f"; smoothed margin-based estimate {d['smoothed']['friction_dynamics']:+.1f}" if d.get("smoothed")
+               else "") + ").")

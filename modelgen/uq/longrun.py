@@ -44,6 +44,9 @@ BIAS_DRAWS = 200
 MC_DRAWS = 4000
 #: fewer usable applications than this: no model is fitted
 MIN_APPLICATIONS = 20
+#: a sequence model whose standard error varies more than this (coefficient of variation over
+#: re-simulated sequences) does not determine the memory of the sequence
+MAX_SE_SPREAD = 0.5
 _NODES, _WEIGHTS = np.polynomial.legendre.leggauss(8)
 
 
@@ -57,7 +60,9 @@ class LongRun:
     of the ARMA(1,1) of the normal scores; ``memory``: applications after which the
     model correlation falls below 1/e; ``bias_factor``: the variance correction for the
     fit's small-sample bias (>= 1); ``available``: False with ``reason`` when no model
-    could be fitted.
+    could be fitted; ``se_spread``: coefficient of variation of the standard error the same
+    fit gives on series simulated from the fitted model (how well this sequence determines
+    its own memory); ``determined``: ``se_spread <= MAX_SE_SPREAD``.
     """
 
     estimate: float
@@ -72,6 +77,8 @@ class LongRun:
     bias_factor: float
     available: bool = True
     reason: str = ""
+    se_spread: float = float("nan")
+    determined: bool = False
 
     def as_dict(self) -> dict:
         d = asdict(self)
@@ -288,12 +295,16 @@ def long_run(margins, *, level: float = 0.95, seed: int = 0, design: np.ndarray 
         sims = sims - (sims @ np.linalg.pinv(X).T) @ X.T
     phis, thetas = whittle_arma11(sims)
     model_var = float(_variance(rho[None, :], q)[0])
-    refit = float(np.mean(_variance(arma11_acf(phis, thetas, n), q)))
+    refits = _variance(arma11_acf(phis, thetas, n), q)
+    refit = float(np.mean(refits))
     factor = max(model_var / refit, 1.0) if refit > 0 else 1.0
+    roots = np.sqrt(np.maximum(refits, 0.0))
+    spread = float(np.std(roots) / np.mean(roots)) if np.mean(roots) > 0 else float("inf")
     var = min(var * factor, q * (1.0 - q))
     n_eff = float(q * (1.0 - q) / var) if var > 0 else float(n)
     std = math.sqrt(var) if 0.0 < p < 1.0 else 0.0
     lo, hi = wilson(p, n_eff, level)
     below = np.flatnonzero(rho < math.exp(-1.0))
     memory = float(below[0]) if below.size else float(n)
-    return LongRun(p, std, lo, hi, level, n, n_eff, (float(phi), float(theta)), memory, factor)
+    return LongRun(p, std, lo, hi, level, n, n_eff, (float(phi), float(theta)), memory, factor,
+                   se_spread=spread, determined=bool(spread <= MAX_SE_SPREAD))

@@ -329,3 +329,46 @@ def time_scale_sweep(ms, s: np.ndarray, backend: str, frozen: np.ndarray | None 
     out["largest_departure"] = {"factor": float(factors[k]), "p_stable": p[k], "pp": 100.0 * float(p[k] - reference),
                                 "from": "frozen_limit" if frozen is not None else "f = 1"}
     return out
+
+
+#: the frequency range that defines brake squeal (Hz): where a brake the minimal model stands
+#: for would sit when its squeal frequency is not declared
+SQUEAL_BAND_HZ = (1000.0, 16000.0)
+
+
+def physical_time_scale(ms, s: np.ndarray, backend: str, mode_hz: float | None,
+                        brake_hz: float | None = None, source: str = "") -> dict:
+    """The factor ``f`` that maps the tribometer's seconds to the brake's, and P(stable) there.
+
+    The study runs the law's rates in the mechanics' own time unit (``f = 1``: one tribometer
+    second is one model time unit). A model whose unstable mode has frequency ``mode_hz`` in
+    its own units, standing for a brake that squeals at ``brake_hz`` (Hz), has its time unit
+    ``mode_hz / brake_hz`` seconds long, so the law's physical rates are ``f = mode_hz /
+    brake_hz`` times the study's. ``brake_hz`` None: the squeal band 1-16 kHz
+    (:data:`SQUEAL_BAND_HZ`) gives the range of ``f``. Returns
+    ``time_scale_sweep.physical_time_scale``.
+    """
+    from ..data import scaling
+
+    if not mode_hz or not np.isfinite(mode_hz) or mode_hz <= 0:
+        return {"available": False, "reason": "no frequency of the model's dominant mode"}
+    law = registry.model(ms.source or ms.name).law
+    raw = nominal_parameters(ms)
+    usable = np.isfinite(ms.nominal)
+    name = ms.source or ms.name
+
+    def p_at(f: float) -> float:
+        return cdf.p_stable(_evaluate(name, backend, scaling.to_model_units(raw, s, law, time_factor=f))[usable])
+
+    band = [mode_hz / SQUEAL_BAND_HZ[1], mode_hz / SQUEAL_BAND_HZ[0]]
+    out = {"available": True, "mode_frequency_model_hz": float(mode_hz), "squeal_band_hz": list(SQUEAL_BAND_HZ),
+           "factor_band": band, "p_stable_band": [p_at(f) for f in band],
+           "brake_frequency_hz": None if brake_hz is None else float(brake_hz),
+           "factor": None, "p_stable": None, "source": source or "squeal band (no frequency declared)",
+           "method": "f = (frequency of the model's dominant mode in its own time unit) / (the brake's squeal "
+                     "frequency in Hz): the law's rates in seconds measured against the brake's period"}
+    if brake_hz is not None:
+        out["factor"] = float(mode_hz / brake_hz)
+        out["p_stable"] = p_at(out["factor"])
+    return out
+

@@ -8,7 +8,10 @@ dependent sequence of applications:
 * the long-run variance of a fitted model of the sequence (:mod:`.longrun`): it
   extrapolates the memory beyond what blocks can hold, at the price of a model.
 
-The headline interval is the **wider** of the two and the summary says which and why.
+The headline interval is the **wider** of the two when the sequence determines the model
+(its standard error varies by at most 50 % between sequences re-simulated from the fitted
+model); otherwise the bootstrap, with words saying that memory the sequence cannot
+determine may make it too narrow. The summary says which and why.
 The standard error of the bootstrap at a range of fixed block lengths is kept as a
 diagnostic (:func:`se_by_block_length`): a curve that still rises at the longest blocks is
 memory comparable to the sequence, where the bootstrap alone understates the interval.
@@ -54,11 +57,16 @@ def interval(margins, boot: dict, meta: dict, level: float, seed: int = 0, desig
     model = longrun.long_run(margins, level=level, seed=seed, design=design)
     width_boot = boot["hi"] - boot["lo"]
     width_model = model.hi - model.lo if model.available else float("nan")
-    use_model = bool(model.available and width_model > width_boot)
+    use_model = bool(model.available and model.determined and width_model > width_boot)
     chosen = ({"lo": model.lo, "hi": model.hi, "std": model.std} if use_model
               else {"lo": boot["lo"], "hi": boot["hi"], "std": boot["std"]})
     if not model.available:
         why = f"block bootstrap only: no sequence model ({model.reason})"
+    elif not model.determined:
+        why = (f"block bootstrap; the sequence does not determine its own memory (the sequence model's standard "
+               f"error of {100 * model.std:.1f} pp varies by {100 * model.se_spread:.0f} % between re-simulated "
+               f"sequences), so memory longer than blocks of {meta['block_length']:g} may make this interval too "
+               f"narrow")
     elif use_model:
         why = (f"the sequence model is wider than the block bootstrap: its memory of {model.memory:g} "
                f"applications (about {model.n_eff:.0f} effective independent applications out of {model.n}) "

@@ -53,7 +53,9 @@ class StudyOptions:
     ``extremes_check``: the global check of the alpha-cut extremes (:mod:`.checks`);
     ``identification_draws``: draws per application propagating the parameter covariance
     to max Re (0 = off); ``sweeps``: the reference-value and time-scale sweeps
-    (:mod:`.operating`)."""
+    (:mod:`.operating`); ``brake_frequency``: the squeal frequency (Hz) of the brake the
+    model stands for, which places the law's physical time scale on the time-scale sweep
+    (None: the squeal band 1-16 kHz)."""
 
     models: tuple[str, ...] = DEFAULT_MODELS
     alphas: tuple[float, ...] = fuzzy.DEFAULT_ALPHAS
@@ -73,6 +75,7 @@ class StudyOptions:
     identification_draws: int = 200
     sweeps: bool = True
     fe: object = None   # how matrix (FE) models are evaluated: a modelgen.fe.study.FEStudyOptions or None
+    brake_frequency: float | None = None   # Hz: the squeal frequency of the brake the model stands for
 
 
 @dataclass
@@ -418,10 +421,18 @@ def _headline(summaries: dict, decomposition: dict | None = None) -> str:
     if decomposition and decomposition.get("available"):
         d = decomposition
         plain = summaries.get(d["models"][0], {}).get("label", d["models"][0])
+        ci_d = d["intervals"]
+
+        def part(key):
+            return f"{d[key]:+.1f} [{ci_d[key]['lo']:+.1f}, {ci_d[key]['hi']:+.1f}]"
+
         text += (f" Against the {plain} law ({100 * d['p_stable']['plain_at_own_mu']:.1f} % on the same "
                  f"applications) the difference of {d['total']:+.1f} percentage points is {d['mu_definition']:+.1f} "
-                 f"from the definition of μ (the law's steady state μ₀ at the operating point instead of the mean "
-                 f"measured COF) and {d['friction_dynamics']:+.1f} from the friction dynamics.")
+                 f"from the definition of μ — {part('steady_state_mu')} from the law's steady state μ₀ at each "
+                 f"application's own level instead of the mean measured COF and {part('similarity_extrapolation')} "
+                 f"from the similarity extrapolation to the model's operating point — and "
+                 f"{part('friction_dynamics')} from the friction dynamics ({100 * ci_d['level']:.0f} % "
+                 f"block-bootstrap intervals).")
     text += (f" The law's model error alone, all else fixed, spans {100 * p['min']:.1f} % to "
              f"{100 * p['max']:.1f} %; the finite, serially correlated sequence of applications gives a "
              f"{100 * ci['level']:.0f} % confidence interval of "
