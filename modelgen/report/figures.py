@@ -189,7 +189,7 @@ def band_comparison(curves: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
 def fuzzy_membership(fuzzy: dict[str, dict]) -> bytes:
-    """Membership function of the fuzzy P(stable) per model, with its bootstrap interval.
+    """Membership function of the fuzzy P(stable) per model, with its sampling interval.
 
     ``fuzzy`` maps a label to {"alpha" (m,), "lower" (m,), "upper" (m,),
     "ci": (lo, hi) or None}; the cut at alpha is [lower, upper].
@@ -209,7 +209,7 @@ def fuzzy_membership(fuzzy: dict[str, dict]) -> bytes:
         if ci is not None:
             y = -0.06 - 0.05 * k
             ax.plot(ci, [y, y], color=color, lw=4, alpha=0.6, solid_capstyle="butt",
-                    label=f"{label} 95 % bootstrap CI of nominal")
+                    label=f"{label} 95 % sampling interval of nominal")
     ax.set_xlabel("P(stable)")
     ax.set_ylabel("membership \u03b1")
     ax.set_ylim(-0.06 - 0.05 * len(fuzzy), 1.05)
@@ -217,6 +217,29 @@ def fuzzy_membership(fuzzy: dict[str, dict]) -> bytes:
     pad = 0.05 * max(hi_x - lo_x, 0.02)
     ax.set_xlim(max(0.0, lo_x - pad), min(1.0, hi_x + pad))
     ax.set_title("P(stable) as a fuzzy number")
+    ax.legend(fontsize=8, loc="upper left")
+    return _png(fig)
+
+
+def sampling_se(sampling: dict[str, dict]) -> bytes:
+    """Bootstrap standard error of P(stable) against the block length, per model, with the
+    chosen block length and the sequence model's standard error (``results.MODEL.sampling``)."""
+    fig = _figure(7.0, 4.0)
+    ax = fig.add_subplot()
+    for color, (label, s) in zip(_MODEL_COLORS, sampling.items()):
+        curve = s["se_by_block_length"]
+        b, se = np.asarray(curve["block_length"]), 100.0 * np.asarray(curve["std"])
+        ax.plot(b, se, color=color, marker="o", ms=4, lw=1.5, label=f"{label}: block bootstrap")
+        boot = s["bootstrap"]
+        ax.plot([boot["block_length"]], [100.0 * boot["std"]], color=color, marker="o", ms=10, mfc="none")
+        model = s["model"]
+        if model.get("available"):
+            ax.axhline(100.0 * model["std"], color=color, ls="--", lw=1.2,
+                       label=f"{label}: sequence model (memory {model['memory']:g})")
+    ax.set_xscale("log", base=2)
+    ax.set_xlabel("block length [applications]")
+    ax.set_ylabel("standard error of P(stable) [pp]")
+    ax.set_title("Sampling uncertainty against the block length")
     ax.legend(fontsize=8, loc="upper left")
     return _png(fig)
 
@@ -235,14 +258,27 @@ def time_scale_sweep(title: str, sweep: dict) -> bytes:
     mr = {k: np.asarray([np.nan if v is None else v for v in sweep["max_real"][k]], dtype=np.float64)
           for k in ("median", "q05", "q95")}
     ax_p.semilogx(f, p, marker="o", color=_COLORS["nominal"], lw=1.8, label="dynamic law")
+    phys_band = (sweep.get("physical_time_scale") or {}).get("factor_band")
+    if phys_band:
+        f_lo = min(float(f.min()), phys_band[0] / 2.0)
+        ax_p.set_xlim(f_lo, float(f.max()) * 2.0)
+        ax_r.set_xlim(f_lo, float(f.max()) * 2.0)
     ax_r.fill_between(f, mr["q05"], mr["q95"], color=_COLORS["min"], alpha=0.25, label="5-95 % of applications")
     ax_r.semilogx(f, mr["median"], marker="o", color=_COLORS["nominal"], lw=1.8, label="median")
     frozen = sweep.get("frozen_limit")
-    mode = (frozen or {}).get("mode_frequency_hz")
-    if mode:
-        # where a brake squealing at 1 kHz would sit with the same law: f = mode frequency / 1 kHz
-        ax_p.annotate(f"1 kHz squeal mode: f ≈ {mode / 1000.0:.1e}", xy=(0.02, 0.93), xycoords="axes fraction",
-                      fontsize=7, color="0.3")
+    phys = sweep.get("physical_time_scale") or {}
+    if phys.get("available"):
+        lo, hi = phys["factor_band"]
+        for ax in (ax_p, ax_r):
+            ax.axvspan(lo, hi, color="0.85", alpha=0.6, lw=0,
+                       label=f"physical time scale, brake squealing at "
+                             f"{phys['squeal_band_hz'][0] / 1e3:g}-{phys['squeal_band_hz'][1] / 1e3:g} kHz")
+        ax_p.plot(phys["factor_band"], phys["p_stable_band"], ls="none", marker="s", ms=4, color="0.3")
+        if phys.get("factor"):
+            ax_p.plot([phys["factor"]], [phys["p_stable"]], ls="none", marker="D", ms=6, color="0.1")
+            for ax in (ax_p, ax_r):
+                ax.axvline(phys["factor"], color="0.2", lw=1.2, ls="-.",
+                           label=f"this brake ({phys['brake_frequency_hz']:g} Hz): f = {phys['factor']:.2g}")
     if frozen:
         ax_p.axhline(frozen["p_stable"], color=_COLORS["max"], ls="--", lw=1.2,
                      label=f"frozen friction (constant μ₀): {frozen['p_stable']:.3f}")
