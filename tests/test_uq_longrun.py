@@ -88,19 +88,31 @@ def test_too_few_applications_say_so():
     assert not r.available and "fewer than" in r.reason and math.isnan(r.std)
 
 
-def test_headline_is_the_wider_interval_and_says_why():
-    rng = np.random.default_rng(2)
-    x = _ar1_plus_noise(rng, 461, 40.0, 0.8) - 0.2
+def _interval(x):
     from modelgen.uq import bootstrap
 
     boot = bootstrap.bootstrap_p_stable({"nominal": x}, n_boot=300, method="iid")
     meta = boot.pop("_meta")
-    s = sampling.interval(x, boot["nominal"], meta, 0.95)
+    return boot["nominal"], sampling.interval(x, boot["nominal"], meta, 0.95)
+
+
+def test_headline_is_the_wider_interval_and_says_why():
+    boot, s = _interval(_ar1_plus_noise(np.random.default_rng(2), 461, 20.0, 0.8) - 0.2)
+    assert s["model"]["determined"]
     assert s["from"] == "sequence model" and "memory" in s["why"]
     assert (s["lo"], s["hi"]) == (s["model"]["lo"], s["model"]["hi"])
-    assert s["hi"] - s["lo"] > boot["nominal"]["hi"] - boot["nominal"]["lo"]
+    assert s["hi"] - s["lo"] > boot["hi"] - boot["lo"]
     curve = s["se_by_block_length"]
     assert curve["block_length"][0] == 1.0 and curve["std"][-1] > curve["std"][0]
+
+
+def test_a_sequence_that_cannot_tell_its_memory_keeps_the_bootstrap_and_says_so():
+    """Memory of 40 applications in 461: on this draw the model's standard error varies by more
+    than half between re-simulated sequences, so it is not the headline, and the words say why."""
+    boot, s = _interval(_ar1_plus_noise(np.random.default_rng(2), 461, 40.0, 0.8) - 0.2)
+    assert not s["model"]["determined"] and s["model"]["se_spread"] > longrun.MAX_SE_SPREAD
+    assert s["from"] == "block bootstrap" and (s["lo"], s["hi"]) == (boot["lo"], boot["hi"])
+    assert "does not determine its own memory" in s["why"] and "too narrow" in s["why"]
 
 
 def test_a_models_interval_does_not_depend_on_the_other_models(tmp_path_factory):

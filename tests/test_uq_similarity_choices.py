@@ -166,3 +166,46 @@ def test_extremes_objective_reproduces_the_grid_refits(tiny):
         got = objective(np.repeat(apps, len(ms.grid)), shifts.reshape(-1, ms.grid.dim))
         np.testing.assert_allclose(got.reshape(apps.size, -1), ms.values[apps], rtol=1e-7, atol=1e-10)
         assert ms.summary["fuzzy"]["extremes_check"]["run"]
+
+
+def test_decomposition_in_three_parts_with_intervals_and_smoothed_estimates():
+    rng = np.random.default_rng(8)
+    n = 120
+    own, steady, mapped, rich = (rng.normal(0.0, 0.02, n) + shift for shift in (0.0, 0.004, 0.006, 0.007))
+    d = decomposition.decompose(_fake("c", "Coulomb", own), _fake("o", "Ostermeyer", rich), mapped,
+                                own_level=steady, block_length=4.0, seed=1)
+    a, b1, b2, c = (x < 0 for x in (own, steady, mapped, rich))
+    assert d["steady_state_mu"] == pytest.approx(100 * (b1.mean() - a.mean()), abs=1e-12)
+    assert d["similarity_extrapolation"] == pytest.approx(100 * (b2.mean() - b1.mean()), abs=1e-12)
+    assert d["friction_dynamics"] == pytest.approx(100 * (c.mean() - b2.mean()), abs=1e-12)
+    parts = ("steady_state_mu", "similarity_extrapolation", "friction_dynamics")
+    assert sum(d[k] for k in parts) == pytest.approx(d["total"], abs=1e-12)
+    assert d["mu_definition"] == pytest.approx(d["steady_state_mu"] + d["similarity_extrapolation"], abs=1e-12)
+    for k in parts:
+        ci = d["intervals"][k]
+        assert ci["lo"] <= d[k] <= ci["hi"] and ci["std"] > 0
+    # the smoothed estimate: the indicator replaced by Phi(-m / h), computed here independently
+    from scipy.stats import norm
+
+    h = d["smoothed"]["bandwidth"]
+    expected = 100 * np.mean(norm.cdf(-rich / h) - norm.cdf(-mapped / h))
+    assert d["smoothed"]["friction_dynamics"] == pytest.approx(expected, rel=1e-9)
+    words = decomposition.sentence(d, "Coulomb", "Ostermeyer")
+    assert "similarity extrapolation" in words and "block-bootstrap intervals" in words
+
+
+def test_physical_time_scale_is_the_mode_frequency_over_the_brake_frequency(tiny):
+    from modelgen.uq.study import StudyOptions, run_study
+
+    result = run_study(tiny, options=StudyOptions(n_boot=20, identification_draws=0, extremes_check=False,
+                                                  brake_frequency=2500.0))
+    ms = result.models["hoffmann_ostermeyer"]
+    sweep = ms.summary["time_scale_sweep"]
+    phys = sweep["physical_time_scale"]
+    mode = sweep["frozen_limit"]["mode_frequency_hz"]
+    assert phys["factor"] == pytest.approx(mode / 2500.0, rel=1e-12)
+    assert phys["factor_band"] == pytest.approx([mode / 16000.0, mode / 1000.0], rel=1e-12)
+    again = operating.time_scale_sweep(ms, ms.scale, "auto", factors=(phys["factor"], 1.0))
+    assert phys["p_stable"] == pytest.approx(again["p_stable"][0], abs=1e-12)
+    # a brake squealing at kHz sees the friction state frozen
+    assert phys["p_stable"] == pytest.approx(sweep["frozen_limit"]["p_stable"], abs=0.05)
