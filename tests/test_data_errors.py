@@ -185,12 +185,24 @@ def test_gap(tmp_path):
     assert got[2] == ("ok", "") and got[3] == ("ok", "")
 
 
-def test_non_uniform_sampling(tmp_path):
-    time = table()["time"].copy()
+def test_non_uniform_sampling_is_resampled(tmp_path):
+    """A stamp off the grid by 0.3 steps is data: the application is resampled onto the
+    uniform grid, the interpolated samples counted, the values an independent np.interp."""
+    cols = table()
+    time = cols["time"].copy()
     time[400] += 0.003
-    got, _ = reasons(write_columns(tmp_path / "jit.csv", table(time=time)))
-    assert got[2][0] == "failed"
-    assert "sampling not uniform: sample times off the uniform grid by 0.00299 s (0.3 steps) at row 401" in got[2][1]
+    got, proc = reasons(write_columns(tmp_path / "jit.csv", table(time=time)))
+    assert got[2] == ("ok", "")
+    rec = proc.index[1].decisions()
+    assert rec["n_resampled"] == 1 and rec["n_analysed"] == N
+    assert "irregular sampling" in rec["reader_notes"]
+    app = list(proc.applications())[1]
+    assert app.rate_hz == pytest.approx(100.0)
+    rows = slice(N, 2 * N)
+    expected = np.interp(app.time, time[rows], cols["mu"][rows])
+    assert np.allclose(app.time, 3.0 + 0.01 * np.arange(N), rtol=0, atol=1e-12)
+    assert np.max(np.abs(app.mu - expected)) < 1e-12
+    assert app.mu[100] != cols["mu"][400] and app.mu[99] == cols["mu"][399]
 
 
 def test_rounded_time_stamps_are_uniform(tmp_path):

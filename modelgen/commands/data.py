@@ -87,7 +87,10 @@ def _application_lines(records: list[dict]) -> list[str]:
 
 
 @command.command("info")
-@click.argument("file", type=click.Path(dir_okay=True))
+@click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=True))
+@click.option("--profile", default=None, metavar="NAME|FILE",
+              help="Reading profile (TOML) of the rig's exports, or a shipped one (cetr_umt_linear, "
+                   "velocity_step_rig); then FILES may be several files, folders or glob patterns.")
 @click.option("--columns", default=None, metavar="NAME=COLUMN,...", help=COLUMNS_HELP)
 @reader_options
 @click.option("--plot", "plot_out", type=click.Path(dir_okay=False), default=None,
@@ -97,17 +100,17 @@ def _application_lines(records: list[dict]) -> list[str]:
               help="Also list every application's trimmed, bridged and offset numbers.")
 @click.option("--strict", is_flag=True,
               help="Exit with status 2 (one line) when no application is usable.")
-def info(file, columns, contact, max_gap, force_offset, plot_out, as_json, per_application, strict):
-    """Validate FILE and print applications, samples, rate, ranges, the reader's decisions
+def info(files, profile, columns, contact, max_gap, force_offset, plot_out, as_json, per_application, strict):
+    """Validate FILES and print applications, samples, rate, ranges, the reader's decisions
     (loaded phase, bridged samples, force offset) and the problems found."""
-    from ..data import open_procedure, parse_column_mapping
+    from .reading import open_data
 
     options = read_options(contact, max_gap, force_offset)
     if plot_out:
         from ..data.plot import check_plot_target
 
         check_plot_target(plot_out)
-    proc = open_procedure(file, columns=parse_column_mapping(columns), options=options)
+    proc = open_data(files, profile, columns, options)
     if strict:
         proc.require_usable()
     summary = proc.info(per_application=as_json or per_application)
@@ -144,6 +147,8 @@ def info(file, columns, contact, max_gap, force_offset, plot_out, as_json, per_a
                      f"(median of per-application mean |F_n v|)")
     if summary["columns"]:
         lines.append("columns       " + ", ".join(f"{k}={v}" for k, v in summary["columns"].items()))
+    if "profile" in summary:
+        lines += _profile_lines(summary, per_application)
     lines += _preparation_lines(summary["preparation"], summary["n_applications"])
     problems = summary["problems"]
     lines.append(f"problems      {len(problems) or 'none'}")
@@ -224,3 +229,26 @@ def _dialect(summary: dict) -> str:
     shown = "" if d["delimiter"] == "," else f", {separator} separated"
     shown += ", decimal comma" if d["decimal_point"] == "," else ""
     return shown + (f", units row {' '.join(u or '-' for u in d['units_row'])}" if d.get("units_row") else "")
+
+
+def _profile_lines(summary: dict, per_application: bool) -> list[str]:
+    """What a reading profile read: the profile, the columns, every file and its metadata."""
+    prof = summary["profile"]
+    lines = [f"profile       {prof['name']} ({prof['file']}): split per {prof['split']}"
+             + (f" ({prof['split_column'] or prof['stroke_column']})" if prof['split_column'] or prof['stroke_column']
+                else "")]
+    lines += [f"  {text}" for text in prof["columns"].values()]
+    lines += [f"  {note}" for note in prof["notes"]]
+    if prof["absent"]:
+        lines.append(f"  not in the exports (not required, not checked): {', '.join(prof['absent'])}")
+    lines.append(f"files         {summary['n_files']}")
+    shown = summary["files"] if per_application or len(summary["files"]) <= 10 else summary["files"][:10]
+    for f in shown:
+        lines.append(f"  {f['name']}: {f['n_applications']} application(s), {f['n_ok']} ok")
+        meta = {k: v for k, v in f["metadata"].items() if k != "text"}
+        if meta:
+            lines.append("    " + "; ".join(f"{k}: {v}" for k, v in list(meta.items())[:8])
+                         + (" ..." if len(meta) > 8 else ""))
+    if len(shown) < len(summary["files"]):
+        lines.append(f"  ... {len(summary['files']) - len(shown)} more (--per-application lists all)")
+    return lines

@@ -5,15 +5,18 @@ from __future__ import annotations
 import click
 
 from . import options as opt
-from .reading import read_options, reader_options
+from .reading import data_source, read_options, reader_options
 
 #: TVR weights, s^2 (default 0.003; see modelgen.identify.tvr)
 TVR_WEIGHT = click.FloatRange(1e-12, 1e6)
 
 
 @click.command("fit")
-@click.option("--data", "data", type=click.Path(dir_okay=False), default=None,
-              help="Measurement file (Parquet or CSV); default: the built-in synthetic procedure.")
+@click.option("--data", "data", type=click.Path(), multiple=True,
+              help="Measurement file (Parquet or CSV); with --profile also rig exports, folders or glob "
+                   "patterns, repeatable. Default: the built-in synthetic procedure.")
+@click.option("--profile", default=None, metavar="NAME|FILE",
+              help="Reading profile of the rig's exports (docs/data.md, Reading profiles).")
 @click.option("--model", "model", default="hoffmann_ostermeyer", show_default=True,
               help="Shipped model name or path to a model .toml; its friction law is fitted.")
 @click.option("--out", "out", type=click.Path(file_okay=False), required=True,
@@ -41,7 +44,7 @@ TVR_WEIGHT = click.FloatRange(1e-12, 1e6)
 @click.option("--alpha-T", "alpha_T", type=TVR_WEIGHT, default=None,
               help="TVR weight for the temperature, s^2 (1e-12..1e6).")
 @reader_options
-def command(data, model, out, columns, jobs, refine, strategy, discover, discover_degree, discover_pool,
+def command(data, profile, model, out, columns, jobs, refine, strategy, discover, discover_degree, discover_pool,
             discover_consistency, alpha_mu, alpha_T, contact, max_gap, force_offset):
     """Fit the friction law of MODEL to each application; write OUT/parameters.csv.
 
@@ -80,7 +83,9 @@ def command(data, model, out, columns, jobs, refine, strategy, discover, discove
     out_dir = opt.writable_folder(out)  # before any work
     model_obj = load_model(model)
     law = model_obj.symbolic.friction_law
-    procedure = open_procedure(data if data else default_procedure(), columns=column_map, options=reading)
+    source = data_source(data, profile, columns, reading)
+    procedure = (source if not isinstance(source, str | type(None)) else
+                 open_procedure(source if source else default_procedure(), columns=column_map, options=reading))
     procedure.require_usable()
     prepared = prepare(law)
     workers = opt.usable_cpus() if jobs == 0 else jobs

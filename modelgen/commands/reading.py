@@ -29,3 +29,37 @@ def reader_options(command):
 def read_options(contact: float, max_gap: float, force_offset: str) -> ReadOptions:
     """The :class:`~modelgen.data.options.ReadOptions` of the three CLI options (checked)."""
     return ReadOptions(contact=contact, max_gap=max_gap, force_offset=force_offset)
+
+
+def open_data(files, profile, columns, options: ReadOptions):
+    """The procedure of ``files`` (one or more paths, folders, glob patterns): through the
+    reading ``profile`` when given, else one plain measurement file with the ``--columns``
+    shortcut. A one-line UserError for several files without a profile, or both options."""
+    from ..errors import UserError
+
+    files = [files] if isinstance(files, str) else list(files or ())
+    if profile:
+        if columns:
+            raise UserError("--columns and --profile: give the column mapping in the profile only")
+        from ..data.profiled import open_profiled
+
+        return open_profiled(profile, files, options)
+    from ..data import open_procedure, parse_column_mapping
+
+    if len(files) != 1:
+        raise UserError(f"{len(files)} measurement files given: several files, folders and patterns are "
+                        f"read through a reading profile (--profile; docs/data.md, Reading profiles)")
+    return open_procedure(files[0], columns=parse_column_mapping(columns), options=options)
+
+
+def data_source(data, profile, columns, options: ReadOptions):
+    """What ``run``/``fit`` read: None (the built-in procedure), one file path (read later
+    with ``--columns``) or an opened procedure (``--profile``, or several ``--data``)."""
+    from ..errors import UserError
+
+    data = list(data or ())
+    if profile and not data:
+        raise UserError("--profile needs the exports to read: --data FILE|FOLDER|PATTERN")
+    if not profile and len(data) <= 1:
+        return data[0] if data else None
+    return open_data(data, profile, columns, options)

@@ -5,12 +5,15 @@ from __future__ import annotations
 import click
 
 from . import options as opt
-from .reading import read_options, reader_options
+from .reading import data_source, read_options, reader_options
 
 
 @click.command("run")
-@click.option("--data", "data", type=click.Path(dir_okay=False), default=None,
-              help="Measurement file (Parquet or CSV). Default: the built-in synthetic procedure.")
+@click.option("--data", "data", type=click.Path(), multiple=True,
+              help="Measurement file (Parquet or CSV); with --profile also rig exports, folders or glob "
+                   "patterns, repeatable. Default: the built-in synthetic procedure.")
+@click.option("--profile", default=None, metavar="NAME|FILE",
+              help="Reading profile of the rig's exports (docs/data.md, Reading profiles).")
 @click.option("--columns", default=None, metavar="NAME=COLUMN,...",
               help="Map standard names (time, application, mu, temperature, normal_force, velocity) "
                    "to the file's columns.")
@@ -68,7 +71,7 @@ from .reading import read_options, reader_options
 @click.option("--fe-map", type=opt.FE_MAP, default=25, show_default=True,
               help="Matrix models: points per axis of the stability map (0: no map).")
 @click.option("--quiet", is_flag=True, help="No progress output.")
-def command(data, columns, models, out_dir, seed, workers, scheduler, scheduler_timeout, mc, alphas, n_boot,
+def command(data, profile, columns, models, out_dir, seed, workers, scheduler, scheduler_timeout, mc, alphas, n_boot,
             bootstrap_method, block_length, operating_point, extremes_check, identification_draws, sweeps, backend,
             refine, fit_strategy, contact, max_gap, force_offset, assignments, ranges, fe_solver, fe_checks, fe_map,
             quiet):
@@ -94,6 +97,9 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, scheduler_
     address = opt.scheduler_address(scheduler)
     column_map = parse_column_mapping(columns) or None
     reading = read_options(contact, max_gap, force_offset)
+    data = data_source(data, profile, columns, reading)
+    if not isinstance(data, str | type(None)):
+        column_map = None
     fe = _fe_options(assignments, ranges, fe_solver, fe_checks, fe_map)
     loaded = opt.load_models(names)
     check_declarations([registry.model(given) for given in loaded.values()], operating_point)

@@ -7,6 +7,8 @@
 
     synthesize("p.parquet", procedure="my_procedure.toml", artefacts="realistic")
 
+    proc = open_profiled("cetr_umt_linear", "exports/")   # rig exports through a reading profile
+
 See ``docs/data.md`` for the file format, the checks, the synthetic generator and its
 procedure files.
 """
@@ -16,8 +18,10 @@ from __future__ import annotations
 from .procfile import ProcedureSpec, load_procedure
 from .options import ReadOptions
 from .read import COLUMNS, Application, Procedure, open_procedure, parse_column_mapping
+from .profile import Profile, read_profile
+from .profiled import ProfiledProcedure, open_profiled
 from .synth import default_procedure, generate, read_artefacts, read_truth, synthesize, truth_path
 
 __all__ = ["COLUMNS", "Application", "Procedure", "ReadOptions", "open_procedure", "parse_column_mapping",
            "synthesize", "generate", "default_procedure", "read_truth", "read_artefacts", "truth_path",
-           "load_procedure", "ProcedureSpec"]
+           "load_procedure", "ProcedureSpec", "Profile", "read_profile", "ProfiledProcedure", "open_profiled"]

@@ -110,13 +110,17 @@ class Application:
     reason: str = ""
     first_row: int = 1
     decisions: dict = field(default_factory=dict)
+    source: str = ""                 # where it was read (a reading profile: file, block, stroke)
+    absent: tuple = ()               # signals the source does not hold (all NaN, never missing)
+    metadata: dict = field(default_factory=dict)   # the export's key: value lines for it
 
     @property
     def missing(self) -> np.ndarray:
         """Boolean (n,): samples where any signal is missing (bridged by the analysis)."""
         out = np.zeros(len(self.time), dtype=bool)
         for name in ("mu", "temperature", "normal_force", "velocity"):
-            out |= ~np.isfinite(getattr(self, name))
+            if name not in self.absent:
+                out |= ~np.isfinite(getattr(self, name))
         return out
 
     @property
@@ -155,6 +159,8 @@ class ApplicationSummary:
     max: dict = field(default_factory=dict)
     mean_power: float = float("nan")           # mean |F_n v|, W
     preparation: Preparation | None = None     # the reader's decisions
+    source: str = ""                           # reading profile: file, block, stroke
+    metadata: dict = field(default_factory=dict)
 
     def decisions(self) -> dict:
         """The reader's per-application record (:data:`READER_COLUMNS`)."""
@@ -599,11 +605,12 @@ def _concat(parts: list[dict]) -> dict:
     return {name: np.concatenate([p[name] for p in parts]) for name in SIGNALS}
 
 
-def _summarise(app_id: int, arrays: dict, first_row: int, options: ReadOptions) -> ApplicationSummary:
+def _summarise(app_id: int, arrays: dict, first_row: int, options: ReadOptions,
+               absent=()) -> ApplicationSummary:
     """Prepare one application (:mod:`.validate`) and keep its decisions and statistics of
     the analysed samples (missing ones excluded)."""
     with np.errstate(over="ignore", invalid="ignore"):   # values near the float range: inf, no warning
-        prep = prepare_application(arrays, first_row, options)
+        prep = prepare_application(arrays, first_row, options, absent)
         data = apply_preparation(arrays, prep)
         finite = {k: v[np.isfinite(v)] for k, v in data.items()}
         power = np.abs(data["normal_force"] * data["velocity"])
@@ -662,9 +669,13 @@ class Procedure:
         _check_readable(self.path)
         self.index: list[ApplicationSummary] = [
             _summarise(app_id, arrays, first_row, self.options)
-            for app_id, arrays, first_row in iter_runs(self.path, self.format, self.columns)
+            for app_id, arrays, first_row in self._runs()
         ]
         self._sha256: str | None = None
+
+    def _runs(self) -> Iterator[tuple[int, dict, int]]:
+        """(id, column -> float64 (n,), first row) of every application, streamed from the file."""
+        return iter_runs(self.path, self.format, self.columns)
 
     def __repr__(self) -> str:
         return f"Procedure({str(self.path)!r}, {len(self.index)} applications)"
@@ -701,19 +712,20 @@ class Procedure:
         ``analysed`` (default): the loaded phase as prepared (missing samples NaN, time
         complete, offset subtracted if asked); ``False``: every row as in the file.
         """
-        for summary, (app_id, arrays, first_row) in zip(
-                self.index, iter_runs(self.path, self.format, self.columns)):
+        for summary, (app_id, arrays, first_row) in zip(self.index, self._runs()):
             data = apply_preparation(arrays, summary.preparation) if analysed else arrays
+            absent = summary.preparation.absent if summary.preparation is not None else ()
             yield Application(id=app_id, rate_hz=summary.rate_hz, status=summary.status,
                               reason=summary.reason, first_row=first_row,
-                              decisions=summary.decisions(), **data)
+                              decisions=summary.decisions(), source=summary.source, absent=absent,
+                              metadata=summary.metadata, **{k: data[k] for k in SIGNALS})
 
     def preparation(self) -> dict:
         """What the reader did over all applications: settings, totals, offsets, notes."""
         records = [a.decisions() for a in self.index if a.preparation is not None]
         total = {k: int(sum(r[k] for r in records)) for k in
                  ("n_rows", "n_analysed", "trimmed_before", "trimmed_after", "n_bridged", "n_nonfinite",
-                  "n_spikes", "n_excursions", "n_rows_inserted", "n_time_filled")}
+                  "n_spikes", "n_excursions", "n_rows_inserted", "n_time_filled", "n_resampled")}
         offsets = [r["force_offset_n"] for r in records]
         applied = [r["force_offset_applied_n"] for r in records if r["force_offset_applied_n"]]
         notes = Counter(n for r in records for n in r["reader_notes"].split("; ") if n)
@@ -722,6 +734,7 @@ class Procedure:
             **total,
             "applications_trimmed": sum(1 for r in records if r["trimmed_before"] or r["trimmed_after"]),
             "applications_bridged": sum(1 for r in records if r["n_bridged"]),
+            "applications_resampled": sum(1 for r in records if r["n_resampled"]),
             "force_offset_n": ({**_spread(offsets), "n_estimated": sum(1 for v in offsets if math.isfinite(v))}
                                if _spread(offsets) else None),
             "force_offset_policy": self.options.force_offset,
@@ -749,7 +762,7 @@ class Procedure:
             ranges[col] = [min(lo), max(hi)] if lo and hi else None
         mean_mu = np.array([a.mean.get("mu", math.nan) for a in ok])
         mean_mu = mean_mu[np.isfinite(mean_mu)]
-        problems = [f"application {a.id} (row {a.first_row}): {a.reason}"
+        problems = [f"application {a.id} ({a.source + ', ' if a.source else ''}row {a.first_row}): {a.reason}"
                     for a in idx if a.status != "ok"]
         if n_skipped:
             shown = ", ".join(map(str, skipped)) + (f" ... ({n_skipped} in total)" if n_skipped > len(skipped) else "")
@@ -781,7 +794,9 @@ class Procedure:
         }
         if per_application:
             out["applications"] = [{"id": a.id, "first_row": a.first_row, "status": a.status,
-                                    "reason": a.reason, "rate_hz": a.rate_hz, **a.decisions()} for a in idx]
+                                    "reason": a.reason, "rate_hz": a.rate_hz,
+                                    **({"source": a.source, "metadata": a.metadata} if a.source else {}),
+                                    **a.decisions()} for a in idx]
         return out
 
 

@@ -13,6 +13,18 @@ contract). Within the loaded phase:
   known, so nothing is invented (the row's measured values are kept); counted;
 * the stamps must then lie on the least-squares uniform grid within a quarter step
   (time stamps rounded to at most half a step pass).
+
+Irregular sampling is data, not an error: when the stamps do not lie on one uniform grid
+(jitter, a shorter first interval, a logger that switches from 10 Hz to 100 Hz, three or
+more consecutive steps longer than 1.5 grid steps), the phase is **resampled** onto a
+uniform grid of the finest sampling step (the median of the steps up to twice the 1st
+percentile step), phased with the majority of the stamps (the median of their phases modulo the
+step), from the first grid point at or after the first stamp to the last one at or before
+the last stamp; every signal is interpolated linearly between the two stamps around each
+grid point (a grid point on a stamp takes its value exactly; a missing value on either
+side makes the grid value missing). On the uniform grid every second counts the same in
+the fits: the fits are weighted by interval. The number of interpolated grid samples is
+reported (``n_resampled``). A step longer than ``max_gap`` still fails the application.
 """
 
 from __future__ import annotations
@@ -46,6 +58,9 @@ class TimeFrame:
     inserted_at: np.ndarray
     inserted_count: np.ndarray
     n_filled: int
+    n_grid: int = 0            # > 0: resampled onto t0 + k h, k < n_grid (irregular stamps)
+    n_interpolated: int = 0    # grid samples between two stamps (not on a stamp)
+    n_unstamped: int = 0       # rows without a time stamp left out of the resampling
 
 
 def sampling_step(time: np.ndarray) -> float:
@@ -94,6 +109,8 @@ def time_frame(time: np.ndarray, rows: np.ndarray, max_gap: float) -> TimeFrame 
         g = gaps[long[0]]
         return [f"gap of {dt[g]:.6g} s (sampling step {h0:.6g} s) before {where(rk, tk, g + 1)} "
                 f"({long.size} gap(s)), longer than the longest bridged gap ({max_gap:g} s)"]
+    if _rate_switch(gaps):
+        return _resampled(tk, time.size - known.size)
     positions = known[gaps + 1]
     expanded = np.arange(time.size, dtype=np.int64)
     if positions.size:
@@ -105,7 +122,81 @@ def time_frame(time: np.ndarray, rows: np.ndarray, max_gap: float) -> TimeFrame 
     resid = np.abs(tk - tk[0] - t0 - h * k)
     i = int(np.argmax(resid))
     if not (h > 0 and resid[i] <= GRID_TOLERANCE * h):
-        return [f"sampling not uniform: sample times off the uniform grid by {resid[i]:.3g} s "
-                f"({resid[i] / h:.2g} steps) at {where(rk, tk, i)}"]
+        return _resampled(tk, time.size - known.size)
     return TimeFrame(float(tk[0] + t0), float(h), positions, extra.astype(np.int64),
                      int(time.size - known.size))
+
+
+#: this many consecutive long steps are a change of the sampling rate, not lost rows
+RATE_SWITCH_RUN = 3
+#: a grid point within this fraction of a step of a stamp takes the stamp's value exactly
+ON_STAMP = 1e-6
+
+
+def _rate_switch(gaps: np.ndarray) -> bool:
+    """True when RATE_SWITCH_RUN or more consecutive steps are gaps (a slower rate)."""
+    if gaps.size < RATE_SWITCH_RUN:
+        return False
+    runs = np.diff(gaps) == 1
+    count = 0
+    for step in runs:
+        count = count + 1 if step else 0
+        if count >= RATE_SWITCH_RUN - 1:
+            return True
+    return False
+
+
+def fine_step(tk: np.ndarray) -> float:
+    """The finest sampling step of increasing stamps (m,): the median of the steps up to
+    twice the 1st-percentile step, s."""
+    dt = np.diff(tk)
+    low = float(np.quantile(dt, 0.01))
+    return float(np.median(dt[dt <= 2.0 * low]))
+
+
+def resample_grid(tk: np.ndarray) -> tuple[float, float, int]:
+    """(t0, h, m) of the uniform grid an irregular phase is resampled onto (module docstring)."""
+    h = fine_step(tk)
+    cycles = (tk - tk[0]) / h
+    centre = float(np.angle(np.mean(np.exp(2j * np.pi * cycles))) / (2.0 * np.pi))
+    offset = (cycles - centre + 0.5) % 1.0 - 0.5          # each stamp's phase about the circular mean
+    phase = (float(np.median(offset)) + centre) * h % h   # the majority's phase (robust to outliers)
+    if h - phase < ON_STAMP * h:
+        phase = 0.0
+    t0 = float(tk[0] + phase)
+    m = int(np.floor((tk[-1] - t0) / h + ON_STAMP)) + 1
+    return t0, h, m
+
+
+def interpolation(tk: np.ndarray, t0: float, h: float, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """(left index (m,), weight of the right neighbour (m,)) of each grid point in the stamps
+    ``tk``; weight 0 means the grid point is on stamp ``left``."""
+    grid = t0 + h * np.arange(m)
+    right = np.clip(np.searchsorted(tk, grid, side="right"), 1, tk.size - 1)
+    left = right - 1
+    weight = (grid - tk[left]) / (tk[right] - tk[left])
+    weight = np.clip(weight, 0.0, 1.0)
+    on_left = np.abs(grid - tk[left]) <= ON_STAMP * h
+    on_right = np.abs(tk[right] - grid) <= ON_STAMP * h
+    weight[on_left] = 0.0
+    left = np.where(on_right & ~on_left, right, left)
+    weight[on_right & ~on_left] = 0.0
+    return left, weight
+
+
+def interpolate(values: np.ndarray, left: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """Linear interpolation of ``values`` (stamps) onto the grid of :func:`interpolation`;
+    exact on stamps, NaN where a neighbour that takes part is NaN."""
+    a = values[left]
+    b = values[np.minimum(left + 1, values.size - 1)]
+    with np.errstate(invalid="ignore"):
+        mixed = (1.0 - weight) * a + weight * b
+    return np.where(weight == 0.0, a, mixed)
+
+
+def _resampled(tk: np.ndarray, n_unstamped: int) -> TimeFrame:
+    t0, h, m = resample_grid(tk)
+    _, weight = interpolation(tk, t0, h, m)
+    empty = np.zeros(0, dtype=np.int64)
+    return TimeFrame(t0, h, empty, empty, 0, n_grid=m, n_interpolated=int(np.count_nonzero(weight)),
+                     n_unstamped=n_unstamped)

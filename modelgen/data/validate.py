@@ -33,7 +33,8 @@ import numpy as np
 from .contact import Phase, force_offset, loaded_phase
 from .options import ReadOptions
 from .spikes import spikes
-from .timegrid import GAP_FACTOR, GRID_TOLERANCE, TimeFrame, sampling_step, time_frame, where
+from .timegrid import (GAP_FACTOR, GRID_TOLERANCE, ON_STAMP, TimeFrame, interpolate, interpolation,
+                       sampling_step, time_frame, where)
 
 __all__ = ["MIN_SAMPLES", "GAP_FACTOR", "GRID_TOLERANCE", "MU_RANGE", "ABSOLUTE_ZERO_C",
            "Preparation", "prepare_application", "apply_preparation", "READER_COLUMNS"]
@@ -57,8 +58,8 @@ _PHYSICAL = {
 #: per-application columns of every output table (applications.csv, parameters.csv, data info)
 READER_COLUMNS = ("n_rows", "n_analysed", "trimmed_before", "trimmed_after", "n_bridged",
                   "n_nonfinite", "n_spikes", "n_excursions", "n_rows_inserted", "n_time_filled",
-                  "contact_threshold_n", "force_plateau_n", "force_offset_n", "force_offset_applied_n",
-                  "reader_notes")
+                  "n_resampled", "contact_threshold_n", "force_plateau_n", "force_offset_n",
+                  "force_offset_applied_n", "reader_notes")
 
 
 @dataclass
@@ -93,6 +94,9 @@ class Preparation:
     n_time_filled: int = 0
     n_bridged: int = 0
     notes: list = field(default_factory=list)
+    resample: tuple | None = None      # (t0, h, m): irregular stamps resampled onto t0 + k h, k < m
+    n_resampled: int = 0               # grid samples interpolated between two stamps
+    absent: tuple = ()                 # signals the source does not hold (not checked, all NaN)
 
     @property
     def n_rows_inserted(self) -> int:
@@ -100,6 +104,8 @@ class Preparation:
 
     @property
     def n_analysed(self) -> int:
+        if self.resample is not None:
+            return self.resample[2]
         return self.stop - self.start + self.n_rows_inserted
 
     def fail(self, problems: list[str], rate: float = float("nan")) -> Preparation:
@@ -109,6 +115,8 @@ class Preparation:
         self.inserted_at = self.inserted_at[:0]
         self.inserted_count = self.inserted_count[:0]
         self.flagged = {}
+        self.resample = None
+        self.n_resampled = 0
         self.n_bridged = 0   # a failed application is not analysed: nothing is bridged
         return self
 
@@ -118,7 +126,8 @@ class Preparation:
                   "trimmed_after": self.n_rows - self.stop, "n_bridged": self.n_bridged,
                   "n_nonfinite": self.n_nonfinite, "n_spikes": self.n_spikes,
                   "n_excursions": self.n_excursions, "n_rows_inserted": self.n_rows_inserted,
-                  "n_time_filled": self.n_time_filled, "contact_threshold_n": self.threshold_n,
+                  "n_time_filled": self.n_time_filled, "n_resampled": self.n_resampled,
+                  "contact_threshold_n": self.threshold_n,
                   "force_plateau_n": self.plateau_n, "force_offset_n": self.force_offset_n,
                   "force_offset_applied_n": self.force_offset_applied_n,
                   "reader_notes": "; ".join(self.notes)}
@@ -129,11 +138,12 @@ def _rate(h: float) -> float:
     return 1.0 / h if h > 0 else float("nan")
 
 
-def _trim_missing_ends(arrays: dict, start: int, stop: int) -> tuple[int, int]:
-    """Shrink ``[start, stop)`` past rows holding a non-finite value in any signal."""
+def _trim_missing_ends(arrays: dict, start: int, stop: int, absent=()) -> tuple[int, int]:
+    """Shrink ``[start, stop)`` past rows holding a non-finite value in any signal (of those present)."""
     ok = np.ones(stop - start, dtype=bool)
     for name in SIGNALS:
-        ok &= np.isfinite(arrays[name][start:stop])
+        if name not in absent:
+            ok &= np.isfinite(arrays[name][start:stop])
     good = np.flatnonzero(ok)
     if not good.size:
         return start, start
@@ -159,6 +169,8 @@ def _offset(prep: Preparation, force: np.ndarray, phase: Phase, opts: ReadOption
 def apply_preparation(arrays: dict, prep: Preparation) -> dict:
     """The analysed arrays: column -> float64 (m,) (owned copies), missing samples NaN."""
     out = {k: np.array(arrays[k][prep.start:prep.stop], dtype=np.float64) for k in SIGNALS}
+    if prep.resample is not None:
+        out = _resampled(out, prep.resample)
     if prep.inserted_count.size:
         at = np.repeat(prep.inserted_at, prep.inserted_count)
         out = {k: np.insert(v, at, np.nan) for k, v in out.items()}
@@ -176,12 +188,50 @@ def apply_preparation(arrays: dict, prep: Preparation) -> dict:
     return out
 
 
-def _file_rows(prep: Preparation, first_row: int, frame: TimeFrame) -> np.ndarray:
+def _resampled(phase: dict, grid: tuple) -> dict:
+    """The phase's signals (stamps) interpolated onto the uniform grid ``(t0, h, m)``
+    (:mod:`.timegrid`); rows without a time stamp are left out."""
+    t0, h, m = grid
+    stamped = np.isfinite(phase["time"])
+    tk = phase["time"][stamped]
+    left, weight = interpolation(tk, t0, h, m)
+    out = {k: interpolate(v[stamped], left, weight) for k, v in phase.items() if k != "time"}
+    out["time"] = t0 + h * np.arange(m)
+    return out
+
+
+def _file_rows(prep: Preparation, first_row: int, frame: TimeFrame, time: np.ndarray | None = None) -> np.ndarray:
     rows = first_row + prep.start + np.arange(prep.stop - prep.start, dtype=np.int64)
+    if frame.n_grid and time is not None:     # resampled: the file row at or before each grid point
+        stamped = np.flatnonzero(np.isfinite(time[prep.start:prep.stop]))
+        left, _ = interpolation(time[prep.start:prep.stop][stamped], frame.t0, frame.h, frame.n_grid)
+        return rows[stamped][left]
     if frame.inserted_count.size:
         at = np.repeat(frame.inserted_at, frame.inserted_count)
         rows = np.insert(rows, at, rows[at])
     return rows
+
+
+def _outside_grid(prep: Preparation, time: np.ndarray, frame: TimeFrame) -> None:
+    """Rows of the phase before the first / after the last grid point of a resampled phase
+    (a stamp off the majority's phase at an end) are trimmed and counted like unloaded rows."""
+    tol = ON_STAMP * frame.h
+    phase = time[prep.start:prep.stop]
+    last = frame.t0 + frame.h * (frame.n_grid - 1)
+    before = int(np.count_nonzero(phase < frame.t0 - tol))
+    after = int(np.count_nonzero(phase > last + tol))
+    prep.start += before
+    prep.stop -= after
+    if before or after:
+        prep.notes.append(f"{before + after} row(s) at the ends outside the resampled grid trimmed")
+
+
+def _resample_note(frame: TimeFrame, m: int) -> str:
+    note = (f"irregular sampling: {m} stamped rows resampled onto a uniform grid of {frame.h:.6g} s "
+            f"({frame.n_grid} samples, {frame.n_interpolated} interpolated between stamps)")
+    if frame.n_unstamped:
+        note += f"; {frame.n_unstamped} row(s) without a time stamp left out"
+    return note
 
 
 def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -212,6 +262,8 @@ def _missing_values(prep: Preparation, analysed: dict, rows, opts: ReadOptions) 
     real = _real_rows(prep, analysed["time"].size)
     time = analysed["time"]
     for name in VALUES:
+        if name in prep.absent:
+            continue
         values = analysed[name]
         prep.n_nonfinite += int(np.count_nonzero(~np.isfinite(values) & real))
         flagged = np.zeros(values.size, dtype=bool)
@@ -267,25 +319,36 @@ def _real_rows(prep: Preparation, m: int) -> np.ndarray:
     return real
 
 
-def prepare_application(arrays: dict, first_row: int, options: ReadOptions | None = None) -> Preparation:
+def _phase(prep: Preparation, force: np.ndarray, opts: ReadOptions) -> Phase | str:
+    """The loaded phase (or why there is none); without a normal force every row."""
+    if "normal_force" in prep.absent:
+        prep.notes.append("no normal-force column: every row is the loaded phase")
+        return Phase(0, force.size, float("nan"), float("nan"))
+    return loaded_phase(force, opts.contact, opts.contact_hold)
+
+
+def prepare_application(arrays: dict, first_row: int, options: ReadOptions | None = None,
+                        absent=()) -> Preparation:
     """Decide what of one application is analysed.
 
     arrays: column name -> float64 (n,) for the five signals; first_row: 1-based file row
-    of its first sample. Never raises for a problem of the data: a failed
-    :class:`Preparation` carries the reason.
+    of its first sample; absent: names of signals the source does not hold (all NaN, not
+    checked; without a normal force every row is the loaded phase). Never raises for a
+    problem of the data: a failed :class:`Preparation` carries the reason.
     """
     opts = options or ReadOptions()
     time, force = arrays["time"], arrays["normal_force"]
     n = time.size
-    prep = Preparation(n_rows=n, stop=n)
+    prep = Preparation(n_rows=n, stop=n, absent=tuple(absent))
     if n < MIN_SAMPLES:
         return prep.fail([f"too short: {n} sample(s), need at least {MIN_SAMPLES}"], _rate(sampling_step(time)))
-    phase = loaded_phase(force, opts.contact, opts.contact_hold)
+    phase = _phase(prep, force, opts)
     if isinstance(phase, str):
         return prep.fail([phase], _rate(sampling_step(time)))
     prep.plateau_n, prep.threshold_n = phase.plateau, phase.threshold
-    prep.start, prep.stop = _trim_missing_ends(arrays, phase.start, phase.stop)
-    _offset(prep, force, phase, opts)
+    prep.start, prep.stop = _trim_missing_ends(arrays, phase.start, phase.stop, prep.absent)
+    if "normal_force" not in prep.absent:
+        _offset(prep, force, phase, opts)
     m = prep.stop - prep.start
     if m < MIN_SAMPLES:
         return prep.fail([f"too short: loaded phase of {m} sample(s) (of {n} rows), need at least {MIN_SAMPLES}"],
@@ -298,13 +361,20 @@ def prepare_application(arrays: dict, first_row: int, options: ReadOptions | Non
     prep.grid = (frame.t0, frame.h)
     prep.inserted_at, prep.inserted_count = frame.inserted_at, frame.inserted_count
     prep.n_time_filled = frame.n_filled
+    if frame.n_grid:
+        _outside_grid(prep, time, frame)
+        prep.resample = (frame.t0, frame.h, frame.n_grid)
+        prep.n_resampled = frame.n_interpolated
+        prep.notes.append(_resample_note(frame, m))
     analysed = apply_preparation(arrays, prep)
-    rows = _file_rows(prep, first_row, frame)
+    rows = _file_rows(prep, first_row, frame, time)
     problems = _missing_values(prep, analysed, rows, opts)
     if problems:
         return prep.fail(problems)
     missing = np.zeros(analysed["time"].size, dtype=bool)
     for name in VALUES:
+        if name in prep.absent:
+            continue
         missing |= ~np.isfinite(analysed[name])
         if name in prep.flagged:
             missing[prep.flagged[name]] = True

@@ -257,3 +257,114 @@ def smooth_quadratic(signal, dt: float, tau: float, weights=None) -> np.ndarray:
     q = np.ones(n - 2)
     rhs = f if w is None else w * f
     return solveh_banded(_system(q, n, tau**4 / dt**4, w), rhs, lower=True, check_finite=False)
+
+
+# --- non-uniform grids ------------------------------------------------------------------
+#
+# The same functional on time stamps t (n,), strictly increasing, with spacings h_i:
+# divided second differences z_i = 2/(h_i + h_{i+1}) ((u_{i+2} - u_{i+1})/h_{i+1} -
+# (u_{i+1} - u_i)/h_i) at the interior nodes, the TV integral by the midpoint weights
+# (h_i + h_{i+1})/2 of those nodes and the fidelity integral by the trapezoid weights of
+# every node, so each sample counts in proportion to the interval it represents (a rate
+# switch from 10 Hz to 100 Hz does not let the fast part outweigh the slow one per second).
+# On a uniform grid this is the functional above except for half weights at the two end
+# nodes (the trapezoid rule).
+
+
+def _stamps(time, n: int) -> np.ndarray:
+    from modelgen.errors import UserError
+
+    t = np.asarray(time, dtype=np.float64)
+    if t.shape != (n,):
+        raise UserError(f"time must have the shape of the signal ({n},), got {t.shape}")
+    if not np.all(np.isfinite(t)):
+        raise UserError("time stamps must be finite")
+    h = np.diff(t)
+    if not np.all(h > 0):
+        k = int(np.flatnonzero(h <= 0)[0]) + 1
+        raise UserError(f"time stamps must increase strictly (sample {k}: {t[k - 1]:.9g} s -> {t[k]:.9g} s)")
+    return t
+
+
+def _stencil(t: np.ndarray) -> np.ndarray:
+    """(n-2, 3) coefficients of the divided second difference on the stamps ``t``."""
+    h0, h1 = np.diff(t)[:-1], np.diff(t)[1:]
+    s = h0 + h1
+    return np.column_stack([2.0 / (h0 * s), -2.0 / (h0 * h1), 2.0 / (h1 * s)])
+
+
+def _apply_stencil(c: np.ndarray, u: np.ndarray) -> np.ndarray:
+    return c[:, 0] * u[:-2] + c[:, 1] * u[1:-1] + c[:, 2] * u[2:]
+
+
+def _gradient_on_stamps(u: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Second-order derivative of ``u`` at non-uniform nodes (three-point formulas)."""
+    h = np.diff(t)
+    w = np.empty_like(u)
+    a, b = h[:-1], h[1:]
+    w[1:-1] = (-b / (a * (a + b))) * u[:-2] + ((b - a) / (a * b)) * u[1:-1] + (a / (b * (a + b))) * u[2:]
+    a, b = h[0], h[1]
+    w[0] = -(2 * a + b) / (a * (a + b)) * u[0] + (a + b) / (a * b) * u[1] - a / (b * (a + b)) * u[2]
+    a, b = h[-1], h[-2]
+    w[-1] = (2 * a + b) / (a * (a + b)) * u[-1] - (a + b) / (a * b) * u[-2] + a / (b * (a + b)) * u[-3]
+    return w
+
+
+def _system_on_stamps(c: np.ndarray, m: np.ndarray, fid: np.ndarray) -> np.ndarray:
+    """Lower banded form (3, n) of ``diag(fid) + D^T diag(m) D`` (D: rows of ``c``)."""
+    n = fid.size
+    ab = np.zeros((3, n))
+    ab[0] = fid
+    for j in range(3):
+        np.add.at(ab[0], np.arange(j, j + n - 2), m * c[:, j] ** 2)
+    for j in range(2):
+        np.add.at(ab[1], np.arange(j, j + n - 2), m * c[:, j] * c[:, j + 1])
+    ab[2, :n - 2] = m * c[:, 0] * c[:, 2]
+    return ab
+
+
+def smooth_on_stamps(signal, time, alpha: float, *, eps_rel: float = 1e-2, tol: float = 1e-4,
+                     max_iter: int = 200, weights=None):
+    """TV-regularised smoothing of samples taken at non-uniform ``time`` stamps.
+
+    signal (n,) in ``[f]``; time (n,) s, strictly increasing (jitter, rate switches and
+    gaps are data); alpha in s^2 as for :func:`smooth` (signal normalised by its
+    time-weighted standard deviation); weights (n,) >= 0 multiply the trapezoid fidelity
+    weight of each sample (zero: missing). Returns ``(u, w)`` (n,) each: the smoothed
+    signal in ``[f]`` and its derivative in ``[f]/s`` at the stamps.
+    """
+    f, fw = _check(signal, 1.0, alpha, weights)
+    n = f.size
+    t = _stamps(time, n)
+    h = np.diff(t)
+    trapezoid = np.concatenate([[h[0] / 2], (h[:-1] + h[1:]) / 2, [h[-1] / 2]])
+    fid = trapezoid if fw is None else trapezoid * fw
+    total = float(fid.sum())
+    centre = float(np.sum(fid * f) / total)
+    scale = float(np.sqrt(np.sum(fid * (f - centre) ** 2) / total))
+    if not scale > 1e-13 * max(abs(centre), np.finfo(float).tiny):
+        return np.full(n, centre), np.zeros(n)
+    g = (f - centre) / scale
+    rhs = fid * g
+    c = _stencil(t)
+    mid = (h[:-1] + h[1:]) / 2
+    eps = (eps_rel / alpha) ** 2
+    u = _bridge(g, fw)
+    w = _gradient_on_stamps(u, t)
+    for _ in range(max_iter):
+        z = _apply_stencil(c, u)
+        q = alpha * mid / np.sqrt(z * z + eps)
+        u = solveh_banded(_system_on_stamps(c, q, fid), rhs, lower=True, check_finite=False)
+        w_new = _gradient_on_stamps(u, t)
+        norm = np.linalg.norm(w_new)
+        change = np.linalg.norm(w_new - w) / norm if norm > 0 else 0.0
+        w = w_new
+        if change < tol:
+            break
+    return centre + scale * u, scale * w
+
+
+def differentiate_on_stamps(signal, time, alpha: float, **options) -> np.ndarray:
+    """TV-regularised derivative (n,) in ``[signal]/s`` of samples at non-uniform stamps
+    (:func:`smooth_on_stamps`)."""
+    return smooth_on_stamps(signal, time, alpha, **options)[1]

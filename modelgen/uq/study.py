@@ -541,11 +541,14 @@ def check_matrix_options(models: dict, options: StudyOptions) -> StudyOptions:
 
 def _load_data(data, columns, options: StudyOptions, models: dict, stages: Stages):
     """Open the procedure, stream its applications and compute each model's similarity."""
-    from ..data import default_procedure, open_procedure
+    from ..data import Procedure, default_procedure, open_procedure
 
     with stages.stage("data"):
-        path = Path(data) if data is not None else default_procedure()
-        procedure = open_procedure(path, columns, options.read_options)
+        if isinstance(data, Procedure):          # opened already (a reading profile, several files)
+            path, procedure = Path(data.path), data
+        else:
+            path = Path(data) if data is not None else default_procedure()
+            procedure = open_procedure(path, columns, options.read_options)
         procedure.require_usable()
         apps = list(procedure.applications())
         sims = {n: _scaling(apps, m, options.backend, options.operating_point) for n, m in models.items()

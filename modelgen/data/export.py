@@ -1,0 +1,226 @@
+"""Text exports of rig software: metadata lines, header blocks, data rows.
+
+A rig export is a text file in which the column header is preceded by lines of
+metadata (``Run date 12 May 2022``, ``Set Force    = -200``, ``Started at: 12:21:58``)
+and may repeat: each *block* is a header line, optionally a units row, and the data rows
+under it, up to the first line that is not a data row. :func:`read_export` finds the
+header by the column names a reading profile asks for (the first line holding all of
+them as fields), so any number of metadata lines may come first; everything outside the
+blocks is kept as metadata — ``key: value`` and ``key = value`` lines as pairs, other
+lines as text — for the file (before the first block) and for each block (between the
+previous block and its header).
+
+Line numbers count from 1 (as an editor shows them). Problems raise
+:class:`~modelgen.errors.DataFileError` with the file, the column and the line.
+"""
+
+from __future__ import annotations
+
+import csv
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import DataFileError
+
+_KEY_VALUE = re.compile(r"^\s*([A-Za-z][^:=\\]{0,60}?)\s*(?::(?![\\\d])|=)\s*(.*?)\s*$")
+
+
+@dataclass
+class Block:
+    """One header block: ``values`` column -> float64 (n,), ``lines`` (n,) file line of each
+    row, the units row (column -> text) and the block's metadata."""
+
+    header: list
+    values: dict
+    lines: np.ndarray
+    units: dict = field(default_factory=dict)
+    metadata: dict = field(default_factory=dict)
+    header_line: int = 0
+
+
+@dataclass
+class Export:
+    """A parsed export: the file's metadata (lines before the first block) and its blocks."""
+
+    path: Path
+    separator: str
+    metadata: dict
+    blocks: list
+
+
+def metadata_of(lines: list[tuple[int, str]]) -> dict:
+    """``key: value`` / ``key = value`` pairs of metadata lines ((line number, text) pairs);
+    other non-blank lines under ``"text"``; a repeated key gets `` (2)``, `` (3)``…"""
+    out: dict = {}
+    text = []
+    for _, line in lines:
+        line = line.strip().strip("\ufeff")
+        if not line:
+            continue
+        match = _KEY_VALUE.match(line)
+        if match and match.group(2):
+            key, value = match.group(1).strip(), match.group(2)
+            k, n = key, 1
+            while k in out:
+                n += 1
+                k = f"{key} ({n})"
+            out[k] = value
+        else:
+            text.append(line)
+    if text:
+        out["text"] = text
+    return out
+
+
+def _split(line: str, separator: str) -> list[str]:
+    if separator == " ":
+        return line.split()
+    return [f.strip() for f in next(csv.reader([line], delimiter=separator))]
+
+
+def _separator(lines: list[str], wanted: list[str], given: str | None) -> tuple[str, int]:
+    """(separator, index of the header line): the first line holding every wanted column."""
+    candidates = [given] if given else [",", ";", "\t", " "]
+    for i, line in enumerate(lines):
+        if not line.strip():
+            continue
+        for sep in candidates:
+            fields = set(_split(line, sep))
+            if all(w in fields for w in wanted):
+                return sep, i
+    return "", -1
+
+
+def _number(text: str, decimal: str) -> float:
+    text = text.strip().strip('"')
+    if not text:
+        return float("nan")
+    if decimal == ",":
+        text = text.replace(",", ".")
+    return float(text)
+
+
+def _is_data(fields: list[str], width: int, decimal: str, probe: int) -> bool:
+    """A data row: at least ``width`` fields, the ``probe`` (time) field a number."""
+    if len(fields) < width:
+        return False
+    try:
+        _number(fields[probe], decimal)
+    except ValueError:
+        return False
+    return True
+
+
+def _column_values(rows: list[list[str]], index: int, decimal: str, name: str, lines: list[int],
+                   path: Path) -> np.ndarray:
+    texts = [r[index] for r in rows]
+    try:
+        if decimal == ",":
+            texts = [t.replace(",", ".") for t in texts]
+        return np.array([t if t.strip().strip('"') else "nan" for t in texts], dtype=np.float64)
+    except ValueError:
+        for k, t in enumerate(texts):
+            try:
+                _number(t, ".")
+            except ValueError:
+                shown = rows[k][index]
+                shown = repr(shown if len(shown) <= 40 else shown[:40] + "...")
+                raise DataFileError(f"column {name!r} is not numeric: line {lines[k]} holds {shown}",
+                                    source=str(path)) from None
+        raise
+
+
+def read_export(path: Path, wanted: list[str], optional: list[str], *, separator: str | None, decimal: str,
+                units_row: bool, encoding: str) -> Export:
+    """Parse an export: every block whose header holds all ``wanted`` columns (and those of
+    ``optional`` it has). Raises DataFileError naming the file when no header is found,
+    a value is not a number or the file cannot be read as ``encoding`` text."""
+    try:
+        text = path.read_text(encoding=encoding)
+    except UnicodeDecodeError as exc:
+        raise DataFileError(f"not {encoding} text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}); "
+                            f"set [file] encoding in the profile", source=str(path)) from None
+    except OSError as exc:
+        raise DataFileError(f"cannot read: {exc.strerror or exc}", source=str(path)) from None
+    lines = text.lstrip("\ufeff").splitlines()
+    sep, first = _separator(lines, wanted, separator)
+    if first < 0:
+        head = next((ln for ln in lines if ln.strip()), "")
+        raise DataFileError(f"no header line with the profile's columns {', '.join(map(repr, wanted))} "
+                            f"(first line: {head[:80]!r})", source=str(path))
+    header = _split(lines[first], sep)
+    columns = [c for c in wanted + [o for o in optional if o in header]]
+    index = {c: header.index(c) for c in columns}
+    blocks, file_lines = [], [(k + 1, lines[k]) for k in range(first) if lines[k].strip()]
+    file_meta = metadata_of(file_lines)
+    pending = []
+    i = first
+    while i < len(lines):
+        fields = _split(lines[i], sep) if lines[i].strip() else []
+        if fields != header:
+            pending.append((i + 1, lines[i]))
+            i += 1
+            continue
+        block, i = _block(lines, i, header, index, sep, decimal, units_row, path)
+        block.metadata = metadata_of(pending)
+        pending = []
+        blocks.append(block)
+    _first_block_metadata(blocks, file_lines, file_meta)
+    trailer = metadata_of(pending)
+    if trailer:
+        file_meta["after the last block"] = trailer
+    return Export(path, sep, file_meta, blocks)
+
+
+def _first_block_metadata(blocks: list, file_lines: list, file_meta: dict) -> None:
+    """With repeated blocks, the last lines before the first header that match the second
+    block's metadata lines key for key are the first block's metadata (a step's settings),
+    not the file's: they move to the first block."""
+    if len(blocks) < 2 or not blocks[1].metadata:
+        return
+    keys = [k for k in blocks[1].metadata if k != "text"]
+    if not keys or len(file_lines) < len(keys):
+        return
+    for start in range(len(file_lines) - 1, -1, -1):
+        tail = metadata_of(file_lines[start:])
+        if [k for k in tail if k != "text"] == keys:
+            first = metadata_of(file_lines[start:])
+            head = metadata_of(file_lines[:start])
+            while start > 0 and metadata_of(file_lines[start - 1:start]).get("text") and \
+                    "text" in blocks[1].metadata and len(first.get("text", [])) < len(blocks[1].metadata["text"]):
+                start -= 1
+                first = metadata_of(file_lines[start:])
+                head = metadata_of(file_lines[:start])
+            blocks[0].metadata = first
+            file_meta.clear()
+            file_meta.update(head)
+            return
+
+
+def _block(lines, i, header, index, sep, decimal, units_row, path):
+    """Read the block whose header is line ``i``; returns (Block, index of the next line)."""
+    header_line = i + 1
+    i += 1
+    units = {}
+    if units_row and i < len(lines):
+        fields = _split(lines[i], sep)
+        units = {c: (fields[k] if k < len(fields) else "") for c, k in index.items()}
+        i += 1
+    width = max(index.values()) + 1
+    rows, numbers = [], []
+    while i < len(lines):
+        line = lines[i]
+        if not line.strip():
+            i += 1
+            continue
+        fields = _split(line, sep)
+        if not _is_data(fields, width, decimal, index[next(iter(index))]):
+            break
+        rows.append(fields)
+        numbers.append(i + 1)
+        i += 1
+    values = {c: _column_values(rows, k, decimal, c, numbers, path) for c, k in index.items()}
+    return Block(header, values, np.array(numbers, dtype=np.int64), units, {}, header_line), i

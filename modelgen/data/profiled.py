@@ -1,0 +1,266 @@
+"""A procedure read through a reading profile: many export files, cut into applications.
+
+:class:`ProfiledProcedure` is a :class:`~modelgen.data.read.Procedure` whose applications
+come from one or more rig exports (files, folders, glob patterns) read as a
+:class:`~modelgen.data.profile.Profile` says: columns mapped and converted to the reader's
+units, signs and scales applied, the speed derived from the displacement where asked, and
+each file cut into applications (per file, per header block, per stroke, per id). Every
+application then goes through the same preparation and checks as a plain file
+(:mod:`.validate`), and carries where it came from (``source``: file, block, stroke) and
+the export's metadata lines. Files are parsed once to build the index and again, one at
+a time, when the applications are streamed.
+"""
+
+from __future__ import annotations
+
+import glob
+import hashlib
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import DataFileError, UserError
+from .export import Export, read_export
+from .options import ReadOptions
+from .profile import Profile, read_profile
+from .read import SIGNALS, Procedure, _check_readable, _summarise
+
+
+def resolve_files(items, pattern: str = "*.csv") -> list[Path]:
+    """The files named by ``items``: paths, glob patterns (``runs/*.csv``) and folders (their
+    files matching ``pattern``), in the order given, each pattern's matches sorted by name;
+    duplicates once. Raises a one-line UserError when an item matches nothing."""
+    items = [items] if isinstance(items, (str, Path)) else list(items)
+    if not items:
+        raise UserError("no measurement files given")
+    out: list[Path] = []
+    for item in items:
+        text = str(item)
+        if Path(text).is_dir():
+            found = sorted(p for p in Path(text).glob(pattern) if p.is_file())
+            if not found:
+                raise UserError(f"{text}: no files matching {pattern!r} in this folder")
+        elif any(c in text for c in "*?["):
+            found = sorted(Path(p) for p in glob.glob(text) if Path(p).is_file())
+            if not found:
+                raise UserError(f"{text}: no files match this pattern")
+        else:
+            found = [Path(text)]
+        out.extend(p for p in found if p not in out)
+    return out
+
+
+def _strokes(signal: np.ndarray, hysteresis: float) -> np.ndarray:
+    """Stroke number (n,) of each sample: it changes where the signal's sign reverses, with
+    a dead band of ``hysteresis`` times the 95th percentile of |signal| (noise around zero
+    at a reversal does not start a stroke; samples in the band belong to the stroke before)."""
+    finite = np.isfinite(signal)
+    if not finite.any():
+        return np.zeros(signal.size, dtype=np.int64)
+    band = hysteresis * float(np.quantile(np.abs(signal[finite]), 0.95))
+    mark = np.where(finite & (signal > band), 1, np.where(finite & (signal < -band), -1, 0))
+    known = np.flatnonzero(mark)
+    if not known.size:
+        return np.zeros(signal.size, dtype=np.int64)
+    last = np.maximum.accumulate(np.where(mark != 0, np.arange(signal.size), -1))
+    state = np.where(last >= 0, mark[np.maximum(last, 0)], mark[known[0]])
+    return np.concatenate([[0], np.cumsum(state[1:] != state[:-1])])
+
+
+class ProfiledProcedure(Procedure):
+    """Applications of one or more rig exports read through a reading profile.
+
+    ``files`` (list of Path), ``profile`` (:class:`Profile`), ``file_metadata`` (file name ->
+    its metadata lines), and every :class:`Procedure` attribute; ``path`` is the folder the
+    files share (or the single file).
+    """
+
+    def __init__(self, profile: Profile | str | Path, files, options: ReadOptions | None = None):
+        self.profile = profile if isinstance(profile, Profile) else read_profile(profile)
+        self.files = resolve_files(files, self.profile.pattern)
+        for f in self.files:
+            _check_readable(f)
+        self.options = ReadOptions.coerce(options)
+        self.format = "profile"
+        self.columns = {n: (c.column or f"d({c.derive})/dt") for n, c in self.profile.columns.items()
+                        if n in SIGNALS or n == "application"}
+        self.path = self.files[0] if len(self.files) == 1 else Path(_common_folder(self.files))
+        self.file_metadata: dict = {}
+        self.file_counts: dict = {}
+        self.index = []
+        for app_id, arrays, first_row, source, meta, absent in self._pieces(record=True):
+            summary = _summarise(app_id, arrays, first_row, self.options, absent)
+            summary.source, summary.metadata = source, meta
+            self.index.append(summary)
+        self._sha256 = None
+
+    def __repr__(self) -> str:
+        return f"ProfiledProcedure({self.profile.name!r}, {len(self.files)} file(s), {len(self.index)} applications)"
+
+    def _runs(self) -> Iterator[tuple[int, dict, int]]:
+        for app_id, arrays, first_row, *_ in self._pieces():
+            yield app_id, arrays, first_row
+
+    def _pieces(self, record: bool = False):
+        app_id = 0
+        for path in self.files:
+            export = self._read(path)
+            if record:
+                self.file_metadata[path.name] = export.metadata
+            n_before = app_id
+            for arrays, first_row, label, meta, absent in self._applications(export):
+                app_id += 1
+                yield app_id, arrays, first_row, f"{path.name}{label}", meta, absent
+            if record:
+                self.file_counts[path.name] = app_id - n_before
+                if app_id == n_before:
+                    raise DataFileError("no data rows under the header", source=str(path))
+
+    def _read(self, path: Path) -> Export:
+        p = self.profile
+        wanted = [p.columns["time"].column] + [c for c in p.required_columns() if c != p.columns["time"].column]
+        optional = [c.column for c in p.columns.values() if c.column and c.optional]
+        export = read_export(path, wanted, optional, separator=p.separator, decimal=p.decimal,
+                             units_row=p.units_row, encoding=p.encoding)
+        if p.units_row:
+            for block in export.blocks:
+                self._check_units(path, block)
+        return export
+
+    def _check_units(self, path: Path, block) -> None:
+        from . import units
+
+        for spec in self.profile.columns.values():
+            given = block.units.get(spec.column)
+            if not spec.column or given is None or not given.strip():
+                continue
+            if units._normalise(given).lower() != units._normalise(spec.unit).lower():
+                raise DataFileError(f"column {spec.column!r} is in {given!r} by the units row (line "
+                                    f"{block.header_line + 1}); the profile says {spec.unit or 'no unit'!r}",
+                                    source=str(path))
+
+    def _applications(self, export: Export):
+        """(arrays, first line, label, metadata, absent) of each application of one export."""
+        p = self.profile
+        blocks = export.blocks
+        if p.split == "file" and len(blocks) > 1:
+            merged = {c: np.concatenate([b.values[c] for b in blocks]) for c in blocks[0].values}
+            lines = np.concatenate([b.lines for b in blocks])
+            meta = {f"block {k + 1}": b.metadata for k, b in enumerate(blocks) if b.metadata}
+            pieces = [(merged, lines, "", meta)]
+        else:
+            many = len(blocks) > 1 and p.split != "file"
+            pieces = [(b.values, b.lines, f" block {k + 1}" if many else "", b.metadata)
+                      for k, b in enumerate(blocks)]
+        for values, lines, label, meta in pieces:
+            if not lines.size:
+                continue
+            for part, sub in self._cut(values):
+                arrays, absent = self._signals({c: v[part] for c, v in values.items()})
+                yield arrays, int(lines[part][0]), label + sub, meta, absent
+
+    def _cut(self, values: dict):
+        """(index array, label) of each application inside one block."""
+        p = self.profile
+        n = next(iter(values.values())).size
+        if p.split == "stroke":
+            stroke = _strokes(values[p.stroke_column], p.stroke_hysteresis)
+            cuts = np.flatnonzero(np.diff(stroke)) + 1
+        elif p.split == "column":
+            ids = values[p.split_column]
+            cuts = np.flatnonzero((ids[1:] != ids[:-1]) & ~(np.isnan(ids[1:]) & np.isnan(ids[:-1]))) + 1
+        else:
+            return [(np.arange(n), "")]
+        bounds = [0, *cuts.tolist(), n]
+        out = []
+        for k, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:])):
+            label = (f" stroke {k + 1}" if p.split == "stroke" else f" {p.split_column} {values[p.split_column][lo]:g}")
+            out.append((np.arange(lo, hi), label))
+        return out
+
+    def _signals(self, values: dict) -> tuple[dict, tuple]:
+        """The reader's five signals (float64 (n,), reader units) of one application."""
+        n = next(iter(values.values())).size
+        out, absent = {}, list(self.profile.absent)
+        for name, spec in self.profile.columns.items():
+            if spec.derive:
+                continue
+            if spec.column not in values:          # an optional column this file does not have
+                out[name] = np.full(n, np.nan)
+                absent.append(name)
+                continue
+            v = spec.factor * values[spec.column] + spec.offset
+            out[name] = np.abs(v) if spec.absolute else v
+        velocity = self.profile.columns.get("velocity")
+        if velocity is not None and velocity.derive:
+            if "displacement" in absent:
+                absent.append("velocity")
+                out["velocity"] = np.full(n, np.nan)
+            else:
+                out["velocity"] = _derived_speed(out["time"], out["displacement"], velocity.alpha)
+        arrays = {k: (out[k] if k in out else np.full(n, np.nan)) for k in SIGNALS}
+        return arrays, tuple(dict.fromkeys(a for a in absent if a in SIGNALS))
+
+    @property
+    def sha256(self) -> str:
+        """SHA-256 over the files' names and SHA-256s (hex)."""
+        if self._sha256 is None:
+            h = hashlib.sha256()
+            for f in self.files:
+                inner = hashlib.sha256()
+                with open(f, "rb") as fh:
+                    for chunk in iter(lambda: fh.read(1 << 20), b""):
+                        inner.update(chunk)
+                h.update(f"{f.name}\0{inner.hexdigest()}\n".encode())
+            self._sha256 = h.hexdigest()
+        return self._sha256
+
+    def info(self, per_application: bool = False) -> dict:
+        out = super().info(per_application)
+        by_file: dict = {}
+        for a in self.index:
+            name = a.source.split(" block ")[0].split(" stroke ")[0]
+            name = next((f.name for f in self.files if a.source.startswith(f.name)), name)
+            entry = by_file.setdefault(name, {"n_applications": 0, "n_ok": 0})
+            entry["n_applications"] += 1
+            entry["n_ok"] += a.status == "ok"
+        out["profile"] = self.profile.describe()
+        out["files"] = [{"name": f.name, "path": str(f), **by_file.get(f.name, {"n_applications": 0, "n_ok": 0}),
+                         "metadata": self.file_metadata.get(f.name, {})} for f in self.files]
+        out["n_files"] = len(self.files)
+        return out
+
+
+def _derived_speed(time: np.ndarray, displacement: np.ndarray, alpha: float) -> np.ndarray:
+    """d(displacement)/dt (n,) by TVR on the time stamps as they are (non-uniform allowed);
+    NaN where the time stamp is missing, all NaN when the stamps do not increase (the
+    reader then fails the application for its time) or fewer than 3 are usable."""
+    from ..identify.tvr import smooth_on_stamps
+
+    out = np.full(time.size, np.nan)
+    stamped = np.flatnonzero(np.isfinite(time))
+    t = time[stamped]
+    if t.size < 3 or not np.all(np.diff(t) > 0):
+        return out
+    d = displacement[stamped]
+    weights = np.isfinite(d).astype(np.float64)
+    if np.count_nonzero(weights) < 3:
+        return out
+    _, w = smooth_on_stamps(np.where(weights > 0, d, 0.0), t, alpha, weights=weights)
+    out[stamped] = w
+    return out
+
+
+def _common_folder(files: list[Path]) -> str:
+    import os
+
+    return os.path.commonpath([str(f.resolve().parent) for f in files])
+
+
+def open_profiled(profile, files, options: ReadOptions | dict | None = None, **settings) -> ProfiledProcedure:
+    """Open one or more exports through a reading profile (a file or a shipped name).
+
+    files: a path, a glob pattern, a folder or a list of them. options/settings as for
+    :func:`~modelgen.data.read.open_procedure`."""
+    return ProfiledProcedure(profile, files, ReadOptions.coerce(options, **settings))
