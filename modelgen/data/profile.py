@@ -175,7 +175,8 @@ def _column(name: str, spec, source: str) -> ColumnSpec:
             raise _fail(source, f"{where}.{flag}", f"expected true or false, got {spec[flag]!r}")
     if name in REQUIRED and spec.get("optional", False):
         raise _fail(source, where + ".optional", f"{name} is always required")
-    factor, offset, note = units.conversion(unit or "", name, f"{source}: key '{where}.unit'", scale)
+    factor, offset, note = units.conversion(unit or units.TARGET_UNITS[name], name, f"{source}: key '{where}.unit'",
+                                            scale)
     return ColumnSpec(name, column=column, unit=unit, factor=factor, offset=offset,
                       absolute=bool(spec.get("absolute", False)), optional=bool(spec.get("optional", False)),
                       note=f"{name}: {note}" if note else "")
@@ -253,7 +254,7 @@ def read_profile(path) -> Profile:
             names = [n for n, c in columns.items() if c.column == col]
             raise _fail(source, f"columns.{names[1]}.column", f"file column {col!r} is mapped to both "
                         f"{' and '.join(names)}")
-    return Profile(name=name, source=source, description=_string(head, "description", "profile.", source, "") or "",
+    return Profile(name=name, source=source, description=_string(head, "description", "profile.", source) or "",
                    columns=columns, **_file_section(data, source), **_split_section(data, source))
 
 

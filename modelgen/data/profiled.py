@@ -52,20 +52,30 @@ def resolve_files(items, pattern: str = "*.csv") -> list[Path]:
 
 
 def _strokes(signal: np.ndarray, hysteresis: float) -> np.ndarray:
-    """Stroke number (n,) of each sample: it changes where the signal's sign reverses, with
-    a dead band of ``hysteresis`` times the 95th percentile of |signal| (noise around zero
-    at a reversal does not start a stroke; samples in the band belong to the stroke before)."""
+    """Stroke number (n,) of each sample: it changes where the signal's sign reverses.
+
+    A sample is of a direction when it lies outside a dead band of ``hysteresis`` times
+    the 95th percentile of |signal| (noise around zero at a reversal does not start a
+    stroke); between the last sample of one direction and the first of the other, the new
+    stroke starts at the first sample whose sign is already the new direction's."""
+    n = signal.size
     finite = np.isfinite(signal)
     if not finite.any():
-        return np.zeros(signal.size, dtype=np.int64)
+        return np.zeros(n, dtype=np.int64)
     band = hysteresis * float(np.quantile(np.abs(signal[finite]), 0.95))
     mark = np.where(finite & (signal > band), 1, np.where(finite & (signal < -band), -1, 0))
     known = np.flatnonzero(mark)
     if not known.size:
-        return np.zeros(signal.size, dtype=np.int64)
-    last = np.maximum.accumulate(np.where(mark != 0, np.arange(signal.size), -1))
-    state = np.where(last >= 0, mark[np.maximum(last, 0)], mark[known[0]])
-    return np.concatenate([[0], np.cumsum(state[1:] != state[:-1])])
+        return np.zeros(n, dtype=np.int64)
+    direction = mark[known]
+    starts = []
+    for k in np.flatnonzero(direction[1:] != direction[:-1]) + 1:
+        lo, hi = known[k - 1] + 1, known[k]          # the samples in the band between the two
+        same = np.flatnonzero(np.sign(signal[lo:hi + 1]) == direction[k])
+        starts.append(lo + int(same[0]) if same.size else hi)
+    stroke = np.zeros(n, dtype=np.int64)
+    stroke[np.array(starts, dtype=np.int64)] = 1
+    return np.cumsum(stroke)
 
 
 class ProfiledProcedure(Procedure):

@@ -166,7 +166,7 @@ class ApplicationSummary:
         """The reader's per-application record (:data:`READER_COLUMNS`)."""
         if self.preparation is None:
             return {k: None for k in READER_COLUMNS}
-        return self.preparation.record()
+        return {**self.preparation.record(), "source": self.source}
 
     def as_dict(self) -> dict:
         out = {k: getattr(self, k) for k in ("id", "first_row", "n_samples", "rate_hz",

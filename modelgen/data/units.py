@@ -34,10 +34,18 @@ _DIMENSIONLESS = {"", "-", "1", "none", "dimensionless"}
 
 @functools.lru_cache(maxsize=1)
 def registry():
-    """The process's pint unit registry (built once; it takes ~0.3 s)."""
+    """The process's pint unit registry (built once; pint's parsed definitions are cached
+    in ``<cache>/pint``, which makes the next process's registry ten times faster)."""
     import pint
 
-    return pint.UnitRegistry()
+    from ..paths import cache_dir
+
+    try:
+        folder = cache_dir() / "pint"
+        folder.mkdir(parents=True, exist_ok=True)
+        return pint.UnitRegistry(cache_folder=folder)
+    except OSError:        # a read-only cache: build the registry without one
+        return pint.UnitRegistry()
 
 
 def _normalise(text: str) -> str:

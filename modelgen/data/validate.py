@@ -59,7 +59,7 @@ _PHYSICAL = {
 READER_COLUMNS = ("n_rows", "n_analysed", "trimmed_before", "trimmed_after", "n_bridged",
                   "n_nonfinite", "n_spikes", "n_excursions", "n_rows_inserted", "n_time_filled",
                   "n_resampled", "contact_threshold_n", "force_plateau_n", "force_offset_n",
-                  "force_offset_applied_n", "reader_notes")
+                  "force_offset_applied_n", "reader_notes", "source")
 
 
 @dataclass
@@ -131,7 +131,7 @@ class Preparation:
                   "force_plateau_n": self.plateau_n, "force_offset_n": self.force_offset_n,
                   "force_offset_applied_n": self.force_offset_applied_n,
                   "reader_notes": "; ".join(self.notes)}
-        return {k: values[k] for k in READER_COLUMNS}
+        return {k: values.get(k, "") for k in READER_COLUMNS}
 
 
 def _rate(h: float) -> float:

@@ -159,6 +159,11 @@ def fit_applications(apps, laws: dict, options=None, finish=None) -> list[dict]:
         signals = Signals(app)
         row = {}
         for name, law in laws.items():
+            lacking = _absent_columns(app, law)
+            if lacking:
+                record = failed(int(app.id), law, lacking, diagnostics=signals.reader)
+                row[name] = finish(name, _FailedEstimator(law, opts, record)) if finish is not _result else record
+                continue
             try:
                 row[name] = finish(name, estimate(app, law, opts, signals))
             except UserError:
@@ -168,6 +173,18 @@ def fit_applications(apps, laws: dict, options=None, finish=None) -> list[dict]:
                 row[name] = finish(name, _FailedEstimator(law, opts, record)) if finish is not _result else record
         out.append(row)
     return out
+
+
+def _absent_columns(app, law: PreparedLaw) -> str:
+    """Why ``law`` cannot be fitted to ``app`` when the data do not hold a column it reads
+    (a reading profile that does not map it), else ""."""
+    absent = set(getattr(app, "absent", ()) or ())
+    needed = set(law.measured.values()) | set(law.outputs.values())
+    lacking = sorted(needed & absent)
+    if not lacking:
+        return ""
+    return (f"the law reads {', '.join(lacking)}, which the data do not hold "
+            f"(not a column of the file or not mapped by the reading profile)")
 
 
 class _FailedEstimator(Estimator):
