@@ -5,7 +5,7 @@ import pytest
 
 import modelgen
 from modelgen.errors import UserError
-from modelgen.identify.tvr import differentiate, smooth, smooth_quadratic
+from modelgen.identify.tvr import differentiate, smooth, smooth_on_stamps, smooth_quadratic
 
 
 def _rel_rmse(w, ref):
@@ -186,3 +186,37 @@ def test_weight_errors():
     holes[10] = np.nan
     with pytest.raises(UserError, match="where the weight is positive"):
         smooth(holes, 0.01, 1.0, weights=np.ones(50))
+
+
+def test_on_stamps_equals_the_uniform_solver_on_a_uniform_grid():
+    """On a uniform grid the non-uniform discretisation is the uniform one but for the
+    trapezoid half weights at the two end nodes: equal away from the ends."""
+    rng = np.random.default_rng(3)
+    t = np.arange(2000) * 0.01
+    f = np.sin(t) + 0.01 * rng.standard_normal(t.size)
+    w_uniform = smooth(f, 0.01, 1e-3, tol=1e-8, max_iter=500)[1]
+    w_stamps = smooth_on_stamps(f, t, 1e-3, tol=1e-8, max_iter=500)[1]
+    assert np.max(np.abs(w_uniform - w_stamps)[100:-100]) < 1e-3 * np.max(np.abs(w_uniform))
+
+
+def test_on_stamps_recovers_velocity_steps_across_jitter_and_a_rate_switch():
+    """Displacement of a speed stepping 1 -> 10 -> 3 (units/s), sampled at 10 Hz then 100 Hz
+    with jitter: the TVR derivative on the stamps gives each speed level to 1 %; a uniform
+    solver fed the same samples (as if equally spaced) does not."""
+    rng = np.random.default_rng(4)
+    t = np.sort(np.concatenate([np.arange(0, 30, 0.1), np.arange(30, 60, 0.01)])
+                + rng.uniform(-0.003, 0.003, 3300))
+    speed = np.where(t < 20, 1.0, np.where(t < 45, 10.0, 3.0))
+    x = np.concatenate([[0.0], np.cumsum(np.diff(t) * speed[1:])])
+    x = x + 0.002 * rng.standard_normal(t.size)
+    w = smooth_on_stamps(x, t, 1e-3)[1]
+    for lo, hi, level in ((3, 17, 1.0), (23, 28, 10.0), (33, 43, 10.0), (48, 58, 3.0)):
+        inside = (t > lo) & (t < hi)
+        assert np.median(w[inside]) == pytest.approx(level, rel=0.01)
+    naive = smooth(x, float(np.median(np.diff(t))), 1e-3)[1]
+    assert abs(np.median(naive[(t > 3) & (t < 17)]) - 1.0) > 0.5
+
+
+def test_on_stamps_refuses_time_that_does_not_increase():
+    with pytest.raises(UserError, match="time stamps must increase strictly"):
+        smooth_on_stamps(np.arange(5.0), np.array([0.0, 1.0, 1.0, 2.0, 3.0]), 1.0)

@@ -47,6 +47,9 @@ def _preparation_lines(prep: dict, n_apps: int) -> list[str]:
         f"excursions {prep['n_excursions']:,}, rows missing {prep['n_rows_inserted']:,}); longest bridged "
         f"gap {o['max_gap']:g} s",
     ]
+    if prep.get("n_resampled") or prep.get("applications_resampled"):
+        lines.append(f"resampled     {prep['applications_resampled']} application(s) with irregular time stamps onto "
+                     f"a uniform grid; {prep['n_resampled']:,} samples interpolated between stamps")
     if prep["n_time_filled"]:
         lines.append(f"time stamps   {prep['n_time_filled']:,} missing time stamp(s) taken from the uniform grid")
     off = prep["force_offset_n"]

@@ -39,6 +39,7 @@ class Block:
     units: dict = field(default_factory=dict)
     metadata: dict = field(default_factory=dict)
     header_line: int = 0
+    n_metadata_lines: int = 0       # non-blank metadata lines before this block's header
 
 
 @dataclass
@@ -166,6 +167,7 @@ def read_export(path: Path, wanted: list[str], optional: list[str], *, separator
             continue
         block, i = _block(lines, i, header, index, sep, decimal, units_row, path)
         block.metadata = metadata_of(pending)
+        block.n_metadata_lines = sum(1 for _, text in pending if text.strip())
         pending = []
         blocks.append(block)
     _first_block_metadata(blocks, file_lines, file_meta)
@@ -176,28 +178,18 @@ def read_export(path: Path, wanted: list[str], optional: list[str], *, separator
 
 
 def _first_block_metadata(blocks: list, file_lines: list, file_meta: dict) -> None:
-    """With repeated blocks, the last lines before the first header that match the second
-    block's metadata lines key for key are the first block's metadata (a step's settings),
-    not the file's: they move to the first block."""
-    if len(blocks) < 2 or not blocks[1].metadata:
+    """With repeated blocks, the last lines before the first header are the first block's
+    metadata (a step's settings), not the file's, when they are as many as the second
+    block's metadata lines and give the same keys in the same order: they move to it."""
+    if len(blocks) < 2 or not blocks[1].n_metadata_lines:
         return
+    n = blocks[1].n_metadata_lines
     keys = [k for k in blocks[1].metadata if k != "text"]
-    if not keys or len(file_lines) < len(keys):
-        return
-    for start in range(len(file_lines) - 1, -1, -1):
-        tail = metadata_of(file_lines[start:])
-        if [k for k in tail if k != "text"] == keys:
-            first = metadata_of(file_lines[start:])
-            head = metadata_of(file_lines[:start])
-            while start > 0 and metadata_of(file_lines[start - 1:start]).get("text") and \
-                    "text" in blocks[1].metadata and len(first.get("text", [])) < len(blocks[1].metadata["text"]):
-                start -= 1
-                first = metadata_of(file_lines[start:])
-                head = metadata_of(file_lines[:start])
-            blocks[0].metadata = first
-            file_meta.clear()
-            file_meta.update(head)
-            return
+    tail = metadata_of(file_lines[-n:]) if len(file_lines) >= n else {}
+    if keys and [k for k in tail if k != "text"] == keys:
+        blocks[0].metadata = tail
+        file_meta.clear()
+        file_meta.update(metadata_of(file_lines[:-n]))
 
 
 def _block(lines, i, header, index, sep, decimal, units_row, path):

@@ -734,7 +734,8 @@ class Procedure:
             **total,
             "applications_trimmed": sum(1 for r in records if r["trimmed_before"] or r["trimmed_after"]),
             "applications_bridged": sum(1 for r in records if r["n_bridged"]),
-            "applications_resampled": sum(1 for r in records if r["n_resampled"]),
+            "applications_resampled": sum(1 for a in self.index
+                                          if a.preparation is not None and a.preparation.resample is not None),
             "force_offset_n": ({**_spread(offsets), "n_estimated": sum(1 for v in offsets if math.isfinite(v))}
                                if _spread(offsets) else None),
             "force_offset_policy": self.options.force_offset,
