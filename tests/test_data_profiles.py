@@ -298,3 +298,13 @@ def test_a_law_that_reads_an_absent_column_fails_per_application(cetr):
         assert fit.status == "failed"
         assert fit.reason.startswith("the law reads temperature, velocity, which the data do not hold")
         assert fit.diagnostics["source"].startswith("HT-2n-6-4 2_001.csv block")
+
+
+def test_a_block_without_rows_is_reported(tmp_path):
+    (tmp_path / "p.toml").write_text('[applications]\nsplit = "block"\n[columns]\ntime = "t"\nmu = "f"\n')
+    rows = "\n".join(f"{k * 0.01:.2f},0.4" for k in range(120))
+    (tmp_path / "b.csv").write_text(f"step: 1\nt,f\n{rows}\nstep: 2\nt,f\n\nstep: 3\nt,f\n{rows}\n")
+    proc = open_profiled(tmp_path / "p.toml", tmp_path / "b.csv")
+    assert [a.source for a in proc.index] == ["b.csv block 1", "b.csv block 3"]
+    assert proc.index[1].metadata == {"step": "3"}
+    assert "b.csv block 2: a header without data rows (no application)" in proc.info()["problems"]

@@ -98,6 +98,7 @@ class ProfiledProcedure(Procedure):
         self.path = self.files[0] if len(self.files) == 1 else Path(_common_folder(self.files))
         self.file_metadata: dict = {}
         self.file_counts: dict = {}
+        self._empty: set = set()
         self.index = []
         for app_id, arrays, first_row, source, meta, absent in self._pieces(record=True):
             summary = _summarise(app_id, arrays, first_row, self.options, absent)
@@ -165,6 +166,7 @@ class ProfiledProcedure(Procedure):
                       for k, b in enumerate(blocks)]
         for values, lines, label, meta in pieces:
             if not lines.size:
+                self._empty.add(f"{export.path.name}{label}: a header without data rows (no application)")
                 continue
             for part, sub in self._cut(values):
                 arrays, absent = self._signals({c: v[part] for c, v in values.items()})
@@ -235,6 +237,7 @@ class ProfiledProcedure(Procedure):
             entry = by_file.setdefault(name, {"n_applications": 0, "n_ok": 0})
             entry["n_applications"] += 1
             entry["n_ok"] += a.status == "ok"
+        out["problems"] += sorted(self._empty)
         out["profile"] = self.profile.describe()
         out["files"] = [{"name": f.name, "path": str(f), **by_file.get(f.name, {"n_applications": 0, "n_ok": 0}),
                          "metadata": self.file_metadata.get(f.name, {})} for f in self.files]
