@@ -308,3 +308,14 @@ def test_a_block_without_rows_is_reported(tmp_path):
     assert [a.source for a in proc.index] == ["b.csv block 1", "b.csv block 3"]
     assert proc.index[1].metadata == {"step": "3"}
     assert "b.csv block 2: a header without data rows (no application)" in proc.info()["problems"]
+
+
+def test_units_row_disagreeing_with_the_profile_is_refused(tmp_path):
+    text = (CETR / "HT-2n-6-4 2_001.csv").read_text()
+    assert "\ng,g,mm," in text
+    (tmp_path / "kg.csv").write_text(text.replace("\ng,g,mm,", "\ng,kg,mm,", 1))
+    with pytest.raises(DataFileError, match=r"kg.csv: column 'Fz' is in 'kg' by the units row \(line 22\); "
+                                            r"the profile says 'g'"):
+        open_profiled("cetr_umt_linear", tmp_path / "kg.csv")
+    (tmp_path / "s.csv").write_text(text.replace(",sec,g,", ",s,g,"))        # same unit, other spelling
+    assert open_profiled("cetr_umt_linear", tmp_path / "s.csv").n_ok == 2

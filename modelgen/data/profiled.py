@@ -146,7 +146,7 @@ class ProfiledProcedure(Procedure):
             given = block.units.get(spec.column)
             if not spec.column or given is None or not given.strip():
                 continue
-            if units._normalise(given).lower() != units._normalise(spec.unit).lower():
+            if not units.same_unit(given, spec.unit or units.TARGET_UNITS[spec.name]):
                 raise DataFileError(f"column {spec.column!r} is in {given!r} by the units row (line "
                                     f"{block.header_line + 1}); the profile says {spec.unit or 'no unit'!r}",
                                     source=str(path))

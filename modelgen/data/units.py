@@ -114,6 +114,18 @@ def conversion(text: str, column: str, where: str, scale=1.0) -> tuple[float, fl
     return factor * number, offset, note
 
 
+def same_unit(a: str, b: str) -> bool:
+    """True when the unit texts ``a`` and ``b`` are the same unit (``mm/sec`` and ``mm/s``;
+    ``-`` and ``""``); False when they differ or either is not a unit pint reads."""
+    if _normalise(a).lower() == _normalise(b).lower():
+        return True
+    try:
+        found = factor_or_none(parse(a, ""), parse(b, ""))
+    except UserError:
+        return False
+    return found is not None and abs(found[0] - 1.0) < 1e-12 and found[1] == 0.0
+
+
 def convert(values: np.ndarray, factor: float, offset: float) -> np.ndarray:
     """``factor * values + offset`` as float64 (n,) (NaN stays NaN)."""
     out = np.asarray(values, dtype=np.float64) * factor
