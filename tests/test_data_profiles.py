@@ -114,8 +114,9 @@ def _secant(t, x, lo, hi):
     ("velstep3_TR2_exp013_sepiolite_rows7700-9699.txt", 0.2e-6, 2e-6, None),
 ])
 def test_derived_speed_matches_the_displacement_slopes(name, before, after, step_at):
-    """The speed derived by TVR on the stamps as they are equals the least-squares slope of
-    the displacement (our own fit) on each side of the step, to 1 %."""
+    """The speed derived by TVR on the stamps as they are, averaged over time, equals the
+    least-squares slope of the displacement (our own fit) on each side of the step to 1 %,
+    and stays positive."""
     proc = open_profiled("velocity_step_rig", STEPS / name)
     app = next(proc.applications(analysed=False))
     data = np.loadtxt(STEPS / name, skiprows=1)
@@ -128,7 +129,10 @@ def test_derived_speed_matches_the_displacement_slopes(name, before, after, step
         s = (t >= lo) & (t < hi)
         slope = _secant(t, x, lo, hi)
         assert slope == pytest.approx(nominal, rel=0.02)
-        assert np.median(app.velocity[s]) == pytest.approx(slope, rel=0.01)
+        v, ts = app.velocity[s], t[s]
+        mean = np.sum(0.5 * (v[1:] + v[:-1]) * np.diff(ts)) / (ts[-1] - ts[0])     # time average of the speed
+        assert mean == pytest.approx(slope, rel=0.01)
+        assert np.all(app.velocity[s] > 0)
 
 
 def reciprocating_file(path: Path, n_strokes=6, rate=50.0, seed=1, temperature=True):
