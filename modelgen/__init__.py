@@ -7,6 +7,7 @@ Public API (see ``docs/`` and the design contracts)::
     ev = model.evaluator(backend="auto")
     ev.max_real({"alpha": [1.0, 1.2]})
     modelgen.differentiate(signal, dt, alpha)
+    modelgen.simulate_law("ratestate.toml", "inputs.csv", input_hold="zoh")   # a law alone
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ _LAZY = {
     "load_model": ("modelgen.model", "load_model"),
     "differentiate": ("modelgen.identify.tvr", "differentiate"),
     "UserError": ("modelgen.errors", "UserError"),
+    "simulate_law": ("modelgen.lawsim.api", "simulate_law"),
 }
 
 
@@ -33,4 +35,4 @@ def __dir__():
     return sorted(list(globals()) + list(_LAZY))
 
 
-__all__ = ["load_model", "differentiate", "UserError", "__version__"]
+__all__ = ["load_model", "differentiate", "simulate_law", "UserError", "__version__"]

@@ -27,6 +27,7 @@ _COMMANDS = {
     "data": "data",
     "fit": "fit",
     "run": "run",
+    "simulate": "simulate",
 }
 
 

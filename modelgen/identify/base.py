@@ -109,6 +109,8 @@ class PreparedLaw:
     fixed: tuple = ()
     shared: tuple = ()
     bounds: dict = field(default_factory=dict)
+    #: parameter -> declared sign (+1/-1, the law file's ``sign``): only these are fitted in logarithms
+    signs: dict = field(default_factory=dict)
     strategy: str = "auto"
     initial_state: dict = field(default_factory=dict)
     library_error: str = ""
@@ -173,6 +175,7 @@ def prepare(law) -> PreparedLaw:
         fixed=tuple(fit.fixed) if fit else (),
         shared=tuple(fit.shared) if fit else (),
         bounds=dict(fit.bounds) if fit else {},
+        signs=dict(getattr(law, "signs", {}) or {}),
         strategy=fit.strategy if fit else "auto",
         initial_state=dict(fit.initial_state) if fit else {},
         library_error=why,

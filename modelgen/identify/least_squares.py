@@ -13,8 +13,9 @@
   (the RMS of raw minus TV-smoothed signal).
 
 Both solve by bounded Gauss–Newton with exact Jacobians (:mod:`.gauss_newton`) in
-transformed parameters: ``p = sign * exp(θ)`` for parameters whose default and bounds keep
-one sign, ``p = θ`` otherwise; ``fixed`` parameters stay at their defaults. The covariance
+transformed parameters: ``p = sign * exp(θ)`` for parameters whose law file declares a sign
+(``sign = "positive"`` or ``"negative"``), ``p = θ`` otherwise (a parameter without a declared
+sign may change sign, e.g. a rate-and-state ``b`` of a velocity-strengthening surface); ``fixed`` parameters stay at their defaults. The covariance
 is the Gauss–Newton one mapped to the parameters' units. A parameter in an exactly
 degenerate direction of the Jacobian, or with a standard error above ``max_rel_se`` times
 its value, is NaN and the application ``non-identifiable`` with the reason.
@@ -33,19 +34,17 @@ __all__ = ["AlgebraicLeastSquares", "OutputError", "Transform"]
 
 
 class Transform:
-    """Free parameters <-> unconstrained θ (log for one-signed parameters)."""
+    """Free parameters <-> θ: logarithms for parameters with a declared sign, else the value."""
 
     def __init__(self, law, names, start: dict):
         self.names = tuple(names)
         self.index = [law.params.index(n) for n in self.names]
         self.base = np.array([law.defaults.get(p, 0.0) for p in law.params], dtype=np.float64)
         signs, lo, hi = [], [], []
+        declared = getattr(law, "signs", {}) or {}
         for n in self.names:
-            ref = start.get(n, law.defaults.get(n, 0.0))
-            ref = ref if np.isfinite(ref) and ref != 0 else law.defaults.get(n, 0.0)
             b = law.bounds.get(n)
-            one_signed = ref != 0 and (b is None or b[0] * b[1] > 0 and np.sign(b[0]) == np.sign(ref))
-            sign = float(np.sign(ref)) if one_signed else 0.0
+            sign = float(declared.get(n, 0))
             signs.append(sign)
             if b is None:
                 lo.append(-np.inf)

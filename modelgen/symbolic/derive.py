@@ -76,6 +76,8 @@ class FrictionLaw:
     fit: FitSpec = field(default_factory=FitSpec)
     defaults: dict = field(default_factory=dict)
     units: dict = field(default_factory=dict)
+    #: parameter name -> declared sign (+1 positive, -1 negative); undeclared parameters absent
+    signs: dict = field(default_factory=dict)
     source: str = ""
 
     @property
@@ -228,7 +230,7 @@ def friction_law(law: LawSpec, check=None) -> tuple[FrictionLaw, dict]:
         outputs=_outputs(law, namespace, coefficient), bands=tuple(law.bands), similarity=_similarity(law, namespace),
         fit=law.fit, defaults={name: p.default for name, p in law.parameters.items()},
         units={**{n: p.unit for n, p in law.parameters.items()}, **{s.name: s.unit for s in law.states}},
-        source=str(law.path),
+        source=str(law.path), signs={n: p.sign for n, p in law.parameters.items() if p.sign},
     )
     check_similarity(law_obj)
     return law_obj, namespace

@@ -63,6 +63,12 @@ class Parameter:
     unit: str
     description: str
     source: str = ""
+    #: declared sign: +1 ("positive"), -1 ("negative") or 0 (either; the default)
+    sign: int = 0
+
+
+#: the values of a parameter's ``sign`` key and the sign each declares
+PARAMETER_SIGNS = {"positive": 1, "negative": -1, "any": 0}
 
 
 @dataclass(frozen=True)
@@ -410,13 +416,27 @@ class ModelFile:
             self.ident(name, where)
             if not isinstance(entry, dict):
                 raise self.fail(where, "expected a table {default = ..., unit = ..., description = ...}")
-            self.unknown_keys(entry, {"default", "unit", "description"}, where)
+            self.unknown_keys(entry, {"default", "unit", "description", "sign"}, where)
             if "default" not in entry:
                 raise self.fail(f"{where}.default", "missing")
-            out[name] = Parameter(name, self.number(entry["default"], f"{where}.default"),
-                                  self.text(entry, "unit", where), self.text(entry, "description", where),
-                                  self.source)
+            default = self.number(entry["default"], f"{where}.default")
+            sign = self.sign(entry, where, default)
+            out[name] = Parameter(name, default, self.text(entry, "unit", where),
+                                  self.text(entry, "description", where), self.source, sign)
         return out
+
+    def sign(self, entry: dict, where: str, default: float) -> int:
+        """The declared sign of a parameter entry (``sign = "positive" | "negative" | "any"``;
+        absent: 0, either sign); the default must have it."""
+        if "sign" not in entry:
+            return 0
+        text = entry["sign"]
+        if text not in PARAMETER_SIGNS:
+            raise self.fail(f"{where}.sign", f"expected one of {', '.join(PARAMETER_SIGNS)}, got {text!r}")
+        sign = PARAMETER_SIGNS[text]
+        if sign and not default * sign > 0:
+            raise self.fail(f"{where}.sign", f"the default {default:g} is not {text}")
+        return sign
 
     def interval(self, value, where: str) -> tuple[float, float]:
         """``[lo, hi]``: two finite numbers with lo < hi."""
@@ -659,6 +679,10 @@ def _fit(file: ModelFile, law: LawSpec) -> FitSpec:
         lo, hi = file.interval(value, where)
         if not lo <= law.parameters[pname].default <= hi:
             raise file.fail(where, f"the default {law.parameters[pname].default:g} lies outside [{lo:g}, {hi:g}]")
+        sign = law.parameters[pname].sign
+        if sign and not (lo * sign > 0 and hi * sign > 0):
+            raise file.fail(where, f"bounds [{lo:g}, {hi:g}] leave the declared sign "
+                                   f"({'positive' if sign > 0 else 'negative'}) of {pname!r}")
         bounds[pname] = (lo, hi)
     strategy = file.text(table, "strategy", "fit", required=False, default="auto")
     if strategy not in FIT_STRATEGIES:
@@ -736,7 +760,10 @@ def composed_parameters(composed: ComposedFile, mechanics: dict[str, Parameter],
     for pname, value, where in file.parameter_entries("defaults", parameters):
         overrides[pname] = file.number(value, where)
         old = parameters[pname]
-        parameters[pname] = Parameter(old.name, overrides[pname], old.unit, old.description, file.source)
+        if old.sign and not overrides[pname] * old.sign > 0:
+            raise file.fail(where, f"{overrides[pname]:g} does not have the declared sign "
+                                   f"({'positive' if old.sign > 0 else 'negative'}) of {pname!r} in {old.source}")
+        parameters[pname] = Parameter(old.name, overrides[pname], old.unit, old.description, file.source, old.sign)
     return parameters, overrides
 
 

@@ -1,0 +1,94 @@
+"""``modelgen simulate``: a bare friction-law file along given inputs (no mechanics)."""
+
+from __future__ import annotations
+
+import click
+
+from ..lawsim import hold as _hold
+
+
+def _pairs(items, option: str) -> dict[str, str]:
+    """``("p=v", ...)`` -> {p: v}; one-line UserError naming the option otherwise."""
+    from ..errors import UserError
+
+    out = {}
+    for item in items:
+        for part in item.split(","):
+            if not part.strip():
+                continue
+            if "=" not in part:
+                raise UserError(f"{option}: expected NAME=VALUE, got {part.strip()!r}")
+            key, value = (s.strip() for s in part.split("=", 1))
+            if not key or not value:
+                raise UserError(f"{option}: expected NAME=VALUE, got {part.strip()!r}")
+            if key in out:
+                raise UserError(f"{option}: {key!r} given twice")
+            out[key] = value
+    return out
+
+
+def _numbers(pairs: dict[str, str], option: str) -> dict[str, float]:
+    import math
+
+    from ..errors import UserError
+
+    out = {}
+    for key, value in pairs.items():
+        try:
+            out[key] = float(value)
+        except ValueError:
+            raise UserError(f"{option}: {key}={value!r} is not a number") from None
+        if not math.isfinite(out[key]):
+            raise UserError(f"{option}: {key}={value!r} is not finite")
+    return out
+
+
+@click.command("simulate")
+@click.argument("law", type=click.Path(dir_okay=False))
+@click.option("--inputs", "inputs", type=click.Path(dir_okay=False), required=True,
+              help="CSV or Parquet file: a 'time' column (s, increasing) and one column per law input "
+                   "(named as the input or as its [measured] column).")
+@click.option("--out", "out", type=click.Path(dir_okay=False), default=None,
+              help="Output file (.csv or .parquet): time, inputs, states, coefficient, definitions. "
+                   "Default: CSV on standard output.")
+@click.option("--set", "settings", multiple=True, metavar="NAME=VALUE",
+              help="Override a law parameter's default (repeatable, or comma-separated).")
+@click.option("--initial-state", "initial", multiple=True, metavar="STATE=VALUE|steady",
+              help="Start value of a state (repeatable); states not given start at their steady state "
+                   "for the first input.")
+@click.option("--input-hold", "input_hold", type=click.Choice(_hold.HOLDS), default=_hold.DEFAULT,
+              show_default=True,
+              help="Inputs between samples: linear interpolation (the fits' and generator's convention) "
+                   "or zero-order hold (a commanded schedule: each value holds until the next sample).")
+@click.option("--columns", "columns", default=None, metavar="INPUT=COLUMN,...",
+              help="Map law inputs (or time) to columns of the inputs file, e.g. v_lp=V.")
+@click.option("--rtol", type=click.FloatRange(1e-14, 1e-2), default=1e-10, show_default=True,
+              help="Relative tolerance of the integration.")
+@click.option("--atol", type=click.FloatRange(1e-300, 1.0), default=1e-12, show_default=True,
+              help="Absolute tolerance of the integration (per state).")
+def command(law, inputs, out, settings, initial, input_hold, columns, rtol, atol):
+    """Simulate the friction law of the law file LAW along the inputs of --inputs.
+
+    Integrates the law's states (adaptive, to --rtol/--atol) from their start states and
+    writes one row per input sample. Inputs may be zero (the holds of slide-hold-slide
+    tests) wherever the law's rates are defined there; an output that is not finite is
+    reported on standard error with its first row. A bare file name that is not a file is
+    the shipped law of that name (ratestate.toml, ...).
+    """
+    from ..lawsim.api import simulate_law
+
+    params = _numbers(_pairs(settings, "--set"), "--set")
+    start = _pairs(initial, "--initial-state")
+    mapping = _pairs([columns] if columns else [], "--columns")
+    result = simulate_law(law, inputs, params=params, initial_state=start, input_hold=input_hold,
+                          columns=mapping, rtol=rtol, atol=atol)
+    for line in result.attrs["warnings"]:
+        click.echo(f"modelgen: warning: {line}", err=True)
+    if out is None:
+        click.echo(result.csv(), nl=False)
+        return
+    result.write(out)
+    starts = ", ".join(f"{k} = {v:.6g} ({result.attrs['start_method'][k]})"
+                       for k, v in result.attrs["initial_state"].items())
+    click.echo(f"{out}: {len(result['time'])} samples of law {result.attrs['law']!r} "
+               f"(inputs {input_hold}); start: {starts or 'no states'}")

@@ -1,0 +1,80 @@
+"""A friction law of a law file as NumPy functions of (states, inputs, parameters).
+
+Built from the law's symbolic form (:func:`modelgen.symbolic.derive.friction_law`: parsed
+expressions → sympy → ``lambdify``; the user's text is never evaluated). Used by
+:mod:`.integrate` and :mod:`.steady`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass
+class LawFunctions:
+    """``rates(x, u, p)`` (n,), ``jacobian(x, u, p)`` (n, n) = d rates / d x, ``outputs(X, U, p)``:
+    name -> array for the coefficient and every definition, evaluated along columns
+    (``X`` (n_states, T), ``U`` (n_inputs, T)). Names in the law's order; ``coefficient_name``
+    is the column of the coefficient (the state or parameter it is, else ``"coefficient"``);
+    ``signs``: declared parameter signs; ``defaults``: parameter defaults."""
+
+    name: str
+    source: str
+    params: tuple
+    states: tuple
+    inputs: tuple
+    definitions: tuple
+    coefficient_name: str
+    defaults: dict
+    units: dict
+    measured: dict
+    _rates: object
+    _jac: object
+    _out: object
+
+    def rates(self, x, u, p) -> np.ndarray:
+        return np.array(self._rates(*x, *u, *p), dtype=np.float64).reshape(len(self.states))
+
+    def jacobian(self, x, u, p) -> np.ndarray:
+        n = len(self.states)
+        return np.array(self._jac(*x, *u, *p), dtype=np.float64).reshape(n, n)
+
+    def outputs(self, X, U, p) -> dict:
+        T = np.shape(X)[1] if len(X) else np.shape(U)[1]
+        values = self._out(*X, *U, *p)
+        names = (self.coefficient_name, *self.definitions)
+        return {name: np.broadcast_to(np.asarray(v, dtype=np.float64), (T,)).copy()
+                for name, v in zip(names, values)}
+
+
+def law_functions(law) -> LawFunctions:
+    """The :class:`LawFunctions` of a law-file path, a ``LawSpec`` or a ``FrictionLaw``."""
+    import sympy as sp
+
+    from ..symbolic.derive import FrictionLaw, friction_law
+    from ..symbolic.spec import LawSpec, read_law
+
+    if not isinstance(law, FrictionLaw):
+        spec = law if isinstance(law, LawSpec) else read_law(Path(law))
+        law = friction_law(spec)[0]
+    states, inputs, params = list(law.states), list(law.inputs), list(law.params)
+    args = states + inputs + params
+    rates = list(law.rates) if states else []
+    J = sp.Matrix(rates).jacobian(states) if states else sp.zeros(0, 0)
+    coefficient = law.coefficient
+    name = str(coefficient) if coefficient in set(states) | set(params) else "coefficient"
+    definitions = [str(d) for d in law.definitions if str(d) not in {str(s) for s in args}]
+    outs = [coefficient] + [law.definitions[d] for d in law.definitions if str(d) in definitions]
+
+    def fn(exprs):
+        return sp.lambdify(args, exprs, modules="numpy", cse=True)
+
+    return LawFunctions(
+        name=law.name, source=str(getattr(law, "source", "")), params=tuple(map(str, params)),
+        states=tuple(map(str, states)), inputs=tuple(map(str, inputs)), definitions=tuple(definitions),
+        coefficient_name=name, defaults=dict(law.defaults), units=dict(law.units), measured=dict(law.measured),
+        _rates=fn(rates), _jac=fn([J[i, j] for i in range(len(states)) for j in range(len(states))]),
+        _out=fn(outs))

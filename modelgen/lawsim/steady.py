@@ -1,0 +1,164 @@
+"""Steady states of a law's states at fixed inputs: ``rates(x) = 0`` for the free states.
+
+Three methods, tried in turn until one converges (the one used is reported):
+
+1. ``newton`` — Newton's method with a backtracking line search on ``|f|`` from the guess;
+2. ``pseudo-transient`` — implicit-Euler steps ``(I/h - J) dx = f`` along the law's own
+   dynamics with a step ``h`` that grows by 4 while the residual falls (from 1e-3 s to
+   1e12 s, where the step is a Newton step): it follows the relaxation of the law towards
+   the steady state of a stable law from a guess far from it;
+3. ``continuation`` — from a nearby steady state: the states of the guess are the steady
+   state of the shifted problem ``f(x) - f(x_guess) = 0``; the shift is removed in steps
+   ``f(x) - (1 - s) f(x_guess) = 0``, s = 0 → 1 (Newton corrector, secant predictor,
+   step halved on failure, down to 1e-9).
+
+A solution is accepted when a final Newton step changes no state by more than 1e-11 of its
+magnitude and every rate is finite.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: relative change of every state in the final Newton step of an accepted solution
+TOLERANCE = 1e-11
+
+
+class NoSteadyState(Exception):
+    """No method converged; the message says what each one reached."""
+
+
+def _solve(J, f):
+    """J^-1 f, or NaN when J is singular (a step that cannot be taken is a failure)."""
+    try:
+        with np.errstate(all="ignore"):
+            return np.linalg.solve(J, f)
+    except np.linalg.LinAlgError:
+        return np.full_like(f, np.nan)
+
+
+def _norm(f) -> float:
+    return float(np.max(np.abs(f))) if f.size else 0.0
+
+
+def _converged(x, dx) -> bool:
+    return bool(np.all(np.abs(dx) <= TOLERANCE * np.maximum(np.abs(x), 1e-300)))
+
+
+class _Problem:
+    """The free states' rates and Jacobian with the fixed states held."""
+
+    def __init__(self, rates, jacobian, guess, fixed):
+        self.rates, self.jacobian = rates, jacobian
+        self.x0 = np.array(guess, dtype=np.float64)
+        for i, v in fixed.items():
+            self.x0[i] = v
+        self.free = np.array([i for i in range(len(self.x0)) if i not in fixed], dtype=np.int64)
+
+    def full(self, z):
+        x = self.x0.copy()
+        x[self.free] = z
+        return x
+
+    def f(self, z):
+        with np.errstate(all="ignore"):
+            return self.rates(self.full(z))[self.free]
+
+    def J(self, z):
+        with np.errstate(all="ignore"):
+            return self.jacobian(self.full(z))[np.ix_(self.free, self.free)]
+
+
+def _newton(P, z, shift=None, max_iter=60, line_search=True):
+    """Newton on ``f(z) - shift``; returns (z, converged)."""
+    def g(v):
+        r = P.f(v)
+        return r if shift is None else r - shift
+
+    r = g(z)
+    for _ in range(max_iter):
+        if not np.all(np.isfinite(r)):
+            return z, False
+        dz = _solve(P.J(z), r)
+        if not np.all(np.isfinite(dz)):
+            return z, False
+        step, norm = 1.0, _norm(r)
+        while True:
+            z_new = z - step * dz
+            r_new = g(z_new)
+            if not line_search or (np.all(np.isfinite(r_new)) and _norm(r_new) <= (1 - 1e-4 * step) * norm) \
+                    or step < 1e-6:
+                break
+            step *= 0.5
+        done = step == 1.0 and _converged(z_new, dz)
+        z, r = z_new, r_new
+        if done:
+            return z, bool(np.all(np.isfinite(r)))
+        if norm == 0.0:
+            return z, True
+    return z, False
+
+
+def _pseudo_transient(P, z, max_iter=400):
+    h = 1e-3
+    r = P.f(z)
+    n = len(z)
+    for _ in range(max_iter):
+        if not np.all(np.isfinite(r)):
+            return z, False
+        dz = _solve(np.eye(n) / h - P.J(z), r)
+        z_new = z + dz
+        r_new = P.f(z_new)
+        if np.all(np.isfinite(z_new)) and np.all(np.isfinite(r_new)) and _norm(r_new) <= 2.0 * _norm(r) + 1e-300:
+            if h >= 1e12 and _converged(z_new, dz):
+                return z_new, True
+            z, r, h = z_new, r_new, min(h * 4.0, 1e12)
+        else:
+            h /= 16.0
+            if h < 1e-12:
+                return z, False
+    return z, False
+
+
+def _continuation(P, z):
+    shift0 = P.f(z)
+    if not np.all(np.isfinite(shift0)):
+        return z, False
+    s, ds = 0.0, 0.05
+    z_prev, s_prev = None, None
+    while s < 1.0:
+        target = min(1.0, s + ds)
+        guess = z if z_prev is None else z + (z - z_prev) * (target - s) / (s - s_prev)
+        z_new, ok = _newton(P, guess, shift=(1.0 - target) * shift0, max_iter=12, line_search=False)
+        if not ok:
+            z_new, ok = _newton(P, z, shift=(1.0 - target) * shift0, max_iter=30)
+        if ok:
+            z_prev, s_prev, z, s = z, s, z_new, target
+            ds = min(ds * 2.0, 0.25)
+        else:
+            ds /= 4.0
+            if ds < 1e-9:
+                return z, False
+    return z, True
+
+
+def steady_state(rates, jacobian, guess, fixed: dict | None = None) -> tuple[np.ndarray, str]:
+    """Steady states ``x`` (n,) with ``rates(x)[free] = 0`` and the method that found them.
+
+    ``rates(x)`` (n,) and ``jacobian(x)`` (n, n) of the full state vector; ``guess`` (n,);
+    ``fixed``: index -> value of states held at a given value. Raises :class:`NoSteadyState`.
+    """
+    P = _Problem(rates, jacobian, guess, fixed or {})
+    if not P.free.size:
+        return P.x0, "given"
+    z0 = P.x0[P.free]
+    reached = []
+    for name, method in (("newton", lambda z: _newton(P, z)), ("pseudo-transient", lambda z: _pseudo_transient(P, z)),
+                         ("continuation", lambda z: _continuation(P, z))):
+        z, ok = method(z0.copy())
+        if ok:
+            z, ok = _newton(P, z)     # polish: the acceptance test is one final Newton step
+        if ok:
+            return P.full(z), name
+        reached.append(f"{name}: |rate| {_norm(P.f(z)):.3g}")
+    raise NoSteadyState("; ".join(reached))
