@@ -161,3 +161,32 @@ def test_declared_signs(tmp_path):
     bad.write_text(text + '\n[fit]\nbounds = { a = [-1.0, 1.0] }\n')
     with pytest.raises(UserError, match=r"fit\.bounds\.a.*leave the declared sign \(positive\)"):
         read_law(bad)
+
+
+def test_generator_truth_is_the_simulated_law(tmp_path):
+    """The synthetic generator (one stiff integration per application for a nonlinear law)
+    and ``simulate_law`` use the same input convention: the truth of a velocity-step
+    application is the law simulated along its own inputs (measured 7e-9 in mu)."""
+    from modelgen.data import synth
+
+    law = tmp_path / "spring2.toml"
+    law.write_text((RSF / "spring_dieterich2.toml").read_text() + '\n[measured]\nv_lp = "velocity"\n'
+                                                                  'coefficient = "mu"\n')
+    proc = synth.generate(2, duration=10.0, law=law, schedule="velocity_steps")
+    tr = proc.truth
+    app = 1
+    mu = tr["mu_law"][app]
+    loaded = np.isfinite(mu)
+    theta = {s: tr[f"state_{s}"][app][loaded] for s in ("theta1", "theta2")}
+    v = tr["velocity"][app][loaded]
+    assert np.ptp(v) > 0.05 and np.ptp(mu[loaded]) > 5e-4                # steps, and a response
+    out = modelgen.simulate_law(law, {"time": np.arange(v.size) * 0.01, "v_lp": v},
+                                params={k: float(x[app]) for k, x in proc.params.items()},
+                                initial_state={"mu": mu[loaded][0], **{s: x[0] for s, x in theta.items()}},
+                                input_hold="linear", rtol=1e-12, atol=1e-14)
+    assert np.max(np.abs(out["mu"] - mu[loaded])) < 1e-7
+    assert np.max(np.abs(out["theta2"] / theta["theta2"] - 1)) < 1e-6
+    # the start of application 1 is the steady state at its first input (found by the shared solver)
+    v0 = tr["velocity"][0][np.isfinite(tr["mu_law"][0])][0]
+    assert tr["state_theta1"][0][np.isfinite(tr["mu_law"][0])][0] == pytest.approx(proc.params["D_c1"][0] / v0,
+                                                                                    rel=1e-9)

@@ -38,6 +38,10 @@ from .procfile import MAX_APPLICATIONS, ProcedureSpec, load_procedure
 from .schedule import Plan, make_plan, profiles
 
 GENERATOR_VERSION = "2"
+#: integration of a law that is not linear in its states: ``"ode"`` (one adaptive stiff
+#: integration per application, chained: :mod:`.truthode`) or ``"ere"`` (all applications at
+#: once by exponential Rosenbrock sub-steps, :mod:`.truthlaw`; kept as the benchmark's reference)
+NONLINEAR_METHOD = "ode"
 COLUMNS = ("time", "application", "mu", "temperature", "normal_force", "velocity")
 ARTEFACT_MODES = ("none", "realistic")
 #: bounds of the arguments (also the CLI's option ranges)
@@ -316,6 +320,12 @@ class _Generator:
         integ = truthlaw.Integrator(law, plan.n_samples, plan.dt, params, inputs)
         total = int(self.offsets[-1])
         store = [np.empty(total) for _ in law.states]
+        if not law.linear and NONLINEAR_METHOD == "ode" and law.source and Path(law.source).is_file():
+            from . import truthode     # a nonlinear law: one stiff integration per application, chained
+
+            truthode.carry_over(integ, first, plan.pause, temperature_index, self.spec.rig.ambient,
+                                         self.spec.rig.pause_cooling_rate, store=store, offsets=self.offsets)
+            return self._checked(law, store)
         one_sweep = not law.linear or len(law.states) * (len(law.states) + 1) * total * 8 <= ONE_SWEEP_BYTES
         starts = truthlaw.carry_over(integ, first, plan.pause, temperature_index, self.spec.rig.ambient,
                                      self.spec.rig.pause_cooling_rate, store=store if one_sweep else None,
@@ -323,6 +333,10 @@ class _Generator:
         if not one_sweep:
             integ.sweep(np.arange(plan.n), [s[None, :] for s in starts],
                         store=[v[None, :] for v in store], offsets=self.offsets)
+        return self._checked(law, store)
+
+    def _checked(self, law, store):
+        """``store`` after checking every state is finite (one line naming law and application)."""
         for name, values in zip(law.states, store):
             if not np.all(np.isfinite(values)):
                 row = int(np.flatnonzero(~np.isfinite(values))[0])

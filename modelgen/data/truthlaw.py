@@ -39,8 +39,10 @@ from ..errors import UserError
 NONLINEAR_RTOL = 1e-5
 #: most sub-steps per sample step before a law counts as too stiff or unstable
 MAX_SUBSTEPS = 4096
-#: samples per vectorised time chunk
+#: samples per vectorised time chunk (at least; a small batch takes longer chunks, up to
+#: CHUNK_ELEMENTS samples x applications, so that one application is not stepped 32 samples at a time)
 CHUNK = 32
+CHUNK_ELEMENTS = 4096
 _TAYLOR_TOL = 1e-16
 
 
@@ -332,7 +334,7 @@ class Integrator:
             active = int(np.count_nonzero(lengths > k0 + 1))
             if active == 0:
                 break
-            K = int(min(CHUNK, lengths[0] - 1 - k0))
+            K = int(min(max(CHUNK, CHUNK_ELEMENTS // active), lengths[0] - 1 - k0))
             sub = apps_sorted[:active]
             ys = [v[:, :active] for v in y]
             ks = np.arange(k0, k0 + K + 1)
@@ -446,17 +448,22 @@ class Integrator:
     def steady_state(self, app: int, fixed: dict[int, float], guess) -> np.ndarray:
         """States of application ``app`` at rest with its first inputs, ``fixed`` states held.
 
-        Exponential Rosenbrock-Euler steps of growing length (for long steps they become
-        Newton steps) until the free rates vanish. Raises UserError if they do not.
+        The shared start-state solver first (:mod:`modelgen.lawsim.steady`: Newton,
+        pseudo-transient relaxation, continuation from a nearby steady state), then
+        exponential Rosenbrock-Euler steps of growing length (for long steps they become
+        Newton steps) until the free rates vanish. Raises UserError if neither settles.
         """
         n = len(self.law.states)
         apps = np.array([app])
         u = [a[:, 0] for a in self.inputs(apps, np.array([0]))]
         p = self._p(apps, shape_tail=0)
+        free = [i for i in range(n) if i not in fixed]
+        solved = self._steady_shared(u, p, fixed, guess)
+        if solved is not None:
+            return solved
         y = [np.array([[float(g)]]) for g in guess]
         for i, value in fixed.items():
             y[i] = np.array([[value]])
-        free = [i for i in range(n) if i not in fixed]
         h = 1e-3
         for _ in range(200):
             f, J = self.law.rates_and_jacobian(y, u, p)
@@ -475,8 +482,27 @@ class Integrator:
             h = min(h * 4.0, 1e9)
         names = ", ".join(self.law.states[i] for i in free)
         raise UserError(f"law {self.law.name!r}: no steady state of {names} at the first input of the "
-                        f"procedure; give start values in the procedure's [initial] table",
-                        source=self.law.source)
+                        f"procedure (neither Newton, relaxation nor continuation settles); give start values "
+                        f"in the procedure's [initial] table", source=self.law.source)
+
+    def _steady_shared(self, u, p, fixed, guess):
+        """Steady states by :func:`modelgen.lawsim.steady.steady_state`, or None."""
+        from ..lawsim.steady import NoSteadyState, steady_state
+
+        n = len(self.law.states)
+
+        def rates(x):
+            f = self.law.rates([np.array([[v]]) for v in x], u, p)
+            return np.array([0.0 if e is None else float(np.ravel(e)[0]) for e in f])
+
+        def jacobian(x):
+            J = self.law.jacobian([np.array([[v]]) for v in x], u, p)
+            return np.array([[0.0 if e is None else float(np.ravel(e)[0]) for e in row] for row in J]).reshape(n, n)
+
+        try:
+            return steady_state(rates, jacobian, np.asarray(guess, dtype=float), fixed)[0]
+        except NoSteadyState:
+            return None
 
 
 def carry_over(integrator: Integrator, first, pause, temperature_index, ambient: float,

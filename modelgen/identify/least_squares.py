@@ -15,7 +15,8 @@
 Both solve by bounded Gauss–Newton with exact Jacobians (:mod:`.gauss_newton`) in
 transformed parameters: ``p = sign * exp(θ)`` for parameters whose law file declares a sign
 (``sign = "positive"`` or ``"negative"``), ``p = θ`` otherwise (a parameter without a declared
-sign may change sign, e.g. a rate-and-state ``b`` of a velocity-strengthening surface); ``fixed`` parameters stay at their defaults. The covariance
+sign may change sign, e.g. a rate-and-state ``b`` of a velocity-strengthening surface);
+``fixed`` parameters stay at their defaults. The covariance
 is the Gauss–Newton one mapped to the parameters' units. A parameter in an exactly
 degenerate direction of the Jacobian, or with a standard error above ``max_rel_se`` times
 its value, is NaN and the application ``non-identifiable`` with the reason.

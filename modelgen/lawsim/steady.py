@@ -82,6 +82,9 @@ def _newton(P, z, shift=None, max_iter=60, line_search=True):
         dz = _solve(P.J(z), r)
         if not np.all(np.isfinite(dz)):
             return z, False
+        if _converged(z, dz):         # at round-off a line search cannot tell: the step decides
+            z = z - dz
+            return z, bool(np.all(np.isfinite(g(z))))
         step, norm = 1.0, _norm(r)
         while True:
             z_new = z - step * dz
@@ -90,10 +93,7 @@ def _newton(P, z, shift=None, max_iter=60, line_search=True):
                     or step < 1e-6:
                 break
             step *= 0.5
-        done = step == 1.0 and _converged(z_new, dz)
         z, r = z_new, r_new
-        if done:
-            return z, bool(np.all(np.isfinite(r)))
         if norm == 0.0:
             return z, True
     return z, False

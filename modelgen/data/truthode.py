@@ -1,0 +1,131 @@
+"""The truth of a law that is not linear in its states: one adaptive stiff integration per
+application, chained along the procedure.
+
+:mod:`.truthlaw` integrates all applications at once, which needs every application's start
+state in advance: for a nonlinear law these come from Newton iterations on the chain of end
+maps, each iteration a sweep per state (finite differences), and the sweep itself takes
+exponential Rosenbrock sub-steps in Python, as many for every application as the stiffest
+one needs. Here each application is integrated by LSODA (``scipy.integrate.odeint``: the
+stepping loop in Fortran, the law's rates and exact Jacobian as scalar ``math`` functions)
+from the end state of the one before, mapped through the pause (the temperature state
+cools towards ambient, every other state is held — the map of :func:`.truthlaw.carry_over`).
+The inputs between samples follow the shared convention (:data:`modelgen.lawsim.hold.DEFAULT`,
+linear interpolation), so the data are made as the fits read them.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import UserError
+from ..lawsim import hold as _hold
+
+#: tolerances of the per-application integration (relative; absolute per unit of the state's scale)
+RTOL = 1e-9
+ATOL = 1e-12
+
+_SCALAR: dict = {}
+
+
+def scalar_functions(source: str):
+    """``(rates, jacobian)`` of the law file ``source`` as functions of Python floats
+    ``(x list, u list, p list) -> list`` (lambdified with the ``math`` module; memoised by content)."""
+    import hashlib
+
+    import sympy as sp
+
+    from ..symbolic.derive import friction_law
+    from ..symbolic.spec import read_law
+
+    key = (source, hashlib.sha256(Path(source).read_bytes()).hexdigest())
+    if key not in _SCALAR:
+        law = friction_law(read_law(Path(source)))[0]
+        states, inputs, params = list(law.states), list(law.inputs), list(law.params)
+        args = [sp.Symbol("x"), sp.Symbol("u"), sp.Symbol("p")]
+        vec = {s: sp.Indexed(sp.IndexedBase("x"), i) for i, s in enumerate(states)}
+        vec.update({s: sp.Indexed(sp.IndexedBase("u"), i) for i, s in enumerate(inputs)})
+        vec.update({s: sp.Indexed(sp.IndexedBase("p"), i) for i, s in enumerate(params)})
+        rates = [r.xreplace(vec) for r in law.rates]
+        J = sp.Matrix(list(law.rates)).jacobian(states).xreplace(vec)
+        rows = [[J[i, j] for j in range(len(states))] for i in range(len(states))]
+        f = sp.lambdify(args, rates, modules="math", cse=True)
+        jac = sp.lambdify(args, rows, modules="math", cse=True)
+        try:
+            f([1.0] * len(states), [1.0] * len(inputs), [1.0] * len(params))
+        except (NameError, TypeError, AttributeError):   # a function without a math counterpart
+            f = sp.lambdify(args, rates, modules="numpy", cse=True)
+            jac = sp.lambdify(args, rows, modules="numpy", cse=True)
+        except (ArithmeticError, ValueError):              # outside the law's domain at 1: fine
+            pass
+        _SCALAR[key] = (f, jac)
+    return _SCALAR[key]
+
+
+def carry_over(integrator, first, pause, temperature_index, ambient: float, cooling_rate: float, store=None,
+               offsets=None, rtol: float = RTOL, atol: float = ATOL) -> np.ndarray:
+    """Start states (n_states, n_apps) of every application, with the same arguments and
+    results as :func:`.truthlaw.carry_over` (``store``: the trajectories are written too)."""
+    law = integrator.law
+    f, jac = scalar_functions(law.source)
+    n, n_apps = len(law.states), len(integrator.n_samples)
+    dt = integrator.dt
+    starts = np.empty((n, n_apps))
+    x = np.asarray(first, dtype=np.float64).copy()
+    cool = np.exp(-cooling_rate * np.asarray(pause, dtype=np.float64))
+    for app in range(n_apps):
+        starts[:, app] = x
+        m = int(integrator.n_samples[app])
+        U = np.array([a[0] for a in integrator.inputs(np.array([app]), np.arange(m))]).reshape(-1, m)
+        p = [float(np.ravel(v)[0]) for v in integrator._p(np.array([app]), shape_tail=0)]
+        X = _application(f, jac, x, U, p, dt, rtol, atol, law, app)
+        if store is not None:
+            lo = int(offsets[app])
+            for i in range(n):
+                store[i][lo:lo + m] = X[:, i]
+        x = X[-1].copy()
+        if temperature_index is not None:
+            x[temperature_index] = ambient + (x[temperature_index] - ambient) * cool[app]
+    return starts
+
+
+def _application(f, jac, x0, U, p, dt, rtol, atol, law, app, hold: str = _hold.DEFAULT) -> np.ndarray:
+    """States (m, n) at the m samples of one application (inputs U (n_u, m) between samples
+    as ``hold`` says)."""
+    from scipy.integrate import odeint
+
+    m = U.shape[1]
+    if m < 2:
+        return np.asarray(x0, dtype=np.float64)[None, :]
+    rows = U.T.tolist()
+    slopes = (np.diff(U, axis=1).T / dt).tolist()
+    last = m - 2
+    linear = hold == "linear"
+
+    def u_at(t):
+        k = min(max(int(t / dt), 0), last)
+        if not linear:
+            return rows[k]
+        s = t - k * dt
+        return [a + s * b for a, b in zip(rows[k], slopes[k])]
+
+    def rhs(y, t):
+        return f(y, u_at(t), p)
+
+    def dfun(y, t):
+        return jac(y, u_at(t), p)
+
+    t = np.arange(m) * dt
+    scale = np.maximum(np.abs(np.asarray(x0, dtype=np.float64)), 1.0)
+    with np.errstate(all="ignore"):
+        try:
+            X, info = odeint(rhs, x0, t, Dfun=dfun, rtol=rtol, atol=atol * scale, mxstep=100000,
+                             full_output=True, tfirst=False)
+        except (ValueError, OverflowError, ZeroDivisionError) as exc:
+            raise UserError(f"law {law.name!r}: the states leave the law's domain in application {app + 1} "
+                            f"({exc})", source=law.source) from None
+    if info.get("message") != "Integration successful." or not np.all(np.isfinite(X)):
+        raise UserError(f"law {law.name!r}: the integration of application {app + 1} failed "
+                        f"({info.get('message', 'non-finite states')})", source=law.source)
+    return X
