@@ -64,7 +64,14 @@ def test_rate_state_law_heals_at_rest():
 
 
 def test_linear_hold_is_the_shared_default():
+    """The generator and every fit read inputs the same way (linear between samples)."""
+    from modelgen.codegen import simulate as generated
+    from modelgen.data import truthlaw, truthode
+    from modelgen.identify import bands, casadi_law
+
     assert hold.DEFAULT == "linear"
+    assert {generated.INPUT_HOLD, truthlaw.INPUT_HOLD, bands.INPUT_HOLD, casadi_law.INPUT_HOLD,
+            truthode._application.__defaults__[0]} == {hold.DEFAULT}
     u0, u1 = np.array([1.0]), np.array([3.0])
     assert hold.rk4_stages(u0, u1)[1] == 2.0 and hold.rk4_stages(u0, u1, "zoh")[2] == 1.0
     t = np.arange(6.0)

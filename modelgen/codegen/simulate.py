@@ -3,8 +3,10 @@
 The law's states (e.g. ``mu``, ``T_p``) follow ``FrictionLaw.rates`` driven by the
 measured contact inputs (``F_n(t)``, ``v_r(t)``), sampled uniformly at ``dt``. RK4 steps
 from sample k to k+1 use the inputs at k, their linear interpolation at the half step,
-and k+1. The C loop runs inside the generated library; without a compiler the NumPy
-module integrates all applications of a batch at once.
+and k+1: the ``linear`` convention of :mod:`modelgen.lawsim.hold`, shared by the fits and
+the synthetic generator (compiled into the generated C; :data:`INPUT_HOLD` states it). The
+C loop runs inside the generated library; without a compiler the NumPy module integrates
+all applications of a batch at once.
 """
 
 from __future__ import annotations
@@ -15,6 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UserError
+
+#: the input convention of the generated RK4 loop (fixed in the template: linear between samples)
+INPUT_HOLD = "linear"
 
 
 def resolve_model(law_name_or_model):

@@ -33,7 +33,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import UserError
+from ..lawsim import hold as _hold
 
+#: the input convention between samples (shared with the fits: :mod:`modelgen.lawsim.hold`)
+INPUT_HOLD = _hold.DEFAULT
 #: relative tolerance of the sub-stepped nonlinear integration: the step-doubling estimate of
 #: the second-order result's error; the accepted, extrapolated result is third order
 NONLINEAR_RTOL = 1e-5
@@ -363,7 +366,7 @@ class Integrator:
         """Exact steps of a linear law over one chunk; y: n arrays (C, B), updated in place.
         Returns n arrays (K, C, B) of the states after each step (or None)."""
         # step-major (K, B) arrays: each step reads contiguous rows
-        mid = [np.ascontiguousarray((0.5 * (a[:, 1:] + a[:, :-1])).T) for a in u]
+        mid = [np.ascontiguousarray(_hold.interval_mean(a[:, :-1], a[:, 1:], INPUT_HOLD).T) for a in u]
         A, b = self.law.affine(mid, self._p(apps, shape_tail=0))
         h = self.dt * mask.T
         X = [[None if e is None else np.broadcast_to(e, h.shape) * h for e in row] for row in A]
@@ -398,7 +401,7 @@ class Integrator:
         step = h / substeps
         for j in range(substeps):
             theta = (j + 0.5) / substeps
-            u = [a + theta * (b - a) for a, b in zip(u0, u1)]
+            u = [_hold.at_fraction(a, b, theta, INPUT_HOLD) for a, b in zip(u0, u1)]
             f, J = self.law.rates_and_jacobian(y, u, p)
             F = phi_step(J, f, step)
             y = [yi if Fi is None else yi + Fi for yi, Fi in zip(y, F)]

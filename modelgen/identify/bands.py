@@ -14,6 +14,9 @@ held at their interval means: the augmented matrix ``[[A, b], [0, 0]] * dt`` is
 exponentiated for all intervals at once (scaling and squaring, Taylor order 12), and the
 trajectory is the prefix product of these matrices, computed in ``log2(n)`` vectorised
 rounds.  Laws that are not linear in their states fall back to a classic RK4 loop.
+Every path reads the inputs as linear between samples (:data:`INPUT_HOLD`, the shared
+convention of :mod:`modelgen.lawsim.hold`: interval means, RK4 stages at the ends and the
+mean), as the synthetic generator makes them.
 """
 
 from __future__ import annotations
@@ -21,6 +24,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from ..lawsim import hold as _hold
+
+#: the input convention of the fits' simulations (shared with the generator)
+INPUT_HOLD = _hold.DEFAULT
 
 __all__ = ["LawSimulator", "simulator", "bias_band"]
 
@@ -142,7 +150,7 @@ class LawSimulator:
         T = inputs.shape[1]
         ns = len(self.states)
         if lin is not None:
-            mid = 0.5 * (inputs[:, 1:] + inputs[:, :-1])
+            mid = _hold.interval_mean(inputs[:, :-1], inputs[:, 1:], INPUT_HOLD)
             args = list(mid) + list(params)
             Afn, bfn = lin
             A = np.array([[np.broadcast_to(np.asarray(a, dtype=np.float64), (T - 1,)) for a in row]
@@ -163,12 +171,11 @@ class LawSimulator:
         out[:, 0] = y
         f = lambda y, u: np.array(rates(*y, *u, *params), dtype=np.float64)  # noqa: E731
         for i in range(T - 1):
-            u0, u1 = inputs[:, i], inputs[:, i + 1]
-            um = 0.5 * (u0 + u1)
-            k1 = f(y, u0)
+            ua, um, ub = _hold.rk4_stages(inputs[:, i], inputs[:, i + 1], INPUT_HOLD)
+            k1 = f(y, ua)
             k2 = f(y + 0.5 * dt * k1, um)
             k3 = f(y + 0.5 * dt * k2, um)
-            k4 = f(y + dt * k3, u1)
+            k4 = f(y + dt * k3, ub)
             y = y + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
             out[:, i + 1] = y
         return out

@@ -6,8 +6,9 @@ the output-error fit, the algebraic least-squares fit and the steady states; not
 depends on the model-file parser's tree format.
 
 Simulation. One RK4 step from sample ``k`` to ``k+1`` uses the inputs at ``k``, their mean
-(the half step) and ``k+1`` — the convention of the generated simulator
-(:mod:`modelgen.codegen.simulate`). ``mapaccum`` unrolls the step over the ``N`` intervals
+(the half step) and ``k+1``: the inputs are linear between samples (:data:`INPUT_HOLD`, the
+shared convention of :mod:`modelgen.lawsim.hold`, also that of the generated simulator
+:mod:`modelgen.codegen.simulate` and of the synthetic generator). ``mapaccum`` unrolls the step over the ``N`` intervals
 of an application; the residual function and its Jacobian with respect to the parameters
 and the free initial states are one casadi ``Function`` per length ``N`` (cached), so a fit
 costs a few evaluations of compiled graphs with exact derivatives.
@@ -26,6 +27,11 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import sympy as sp
+
+from ..lawsim import hold as _hold
+
+#: the input convention of the fits' simulations (shared with the generator)
+INPUT_HOLD = _hold.DEFAULT
 
 __all__ = ["to_casadi", "CasadiLaw", "compiled"]
 
@@ -150,12 +156,11 @@ class CasadiLaw:
         u01 = ca.SX.sym("u01", 2 * self.n_u)
         p = ca.SX.sym("p", self.n_p)
         dt = ca.SX.sym("dt")
-        u0, u1 = u01[:self.n_u], u01[self.n_u:]
-        um = 0.5 * (u0 + u1)
-        k1 = self.rate(x, u0, p)
+        ua, um, ub = _hold.rk4_stages(u01[:self.n_u], u01[self.n_u:], INPUT_HOLD)
+        k1 = self.rate(x, ua, p)
         k2 = self.rate(x + 0.5 * dt * k1, um, p)
         k3 = self.rate(x + 0.5 * dt * k2, um, p)
-        k4 = self.rate(x + dt * k3, u1, p)
+        k4 = self.rate(x + dt * k3, ub, p)
         return ca.Function("step", [x, u01, p, dt], [x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)])
 
     def residual_function(self, n: int) -> ca.Function:
