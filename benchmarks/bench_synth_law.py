@@ -10,7 +10,9 @@ exponential Rosenbrock sub-steps, Newton on the end maps, relaxation to the star
 32-sample chunks), in the same process after one warm-up call of each (the law's derivation
 and compilation are cached, as in a second call of a session). Prints both times, their
 ratio, the target (<= 0.5 s) and the largest difference between the two truths (the
-reference integrates to 1e-5 relative). Usage::
+reference integrates to 1e-5 relative). The shipped laws that are linear in their states
+(ratestate, ostermeyer; exact steps, unchanged method) are timed the same way. A fresh
+``modelgen data synth`` process adds the imports and the law's derivation (seconds). Usage::
 
     python benchmarks/bench_synth_law.py [--repeat 3]
 """
@@ -64,25 +66,28 @@ def reference(law: Path, seed: int = 0):
         return current(law, seed)
 
 
+def _compare(law: Path, repeat: int) -> None:
+    current(law), reference(law)                      # warm-up: derivation and compilation
+    t_new, new = timed(lambda: current(law, 1), repeat)
+    t_old, old = timed(lambda: reference(law, 1), 1)
+    mu_new, mu_old = new.truth["mu_law"].values, old.truth["mu_law"].values
+    print(f"law {law.name}: {np.count_nonzero(np.isfinite(mu_new))} loaded samples")
+    print(f"  current generator   {t_new:8.3f} s (best of {repeat})   target <= {TARGET_S} s: "
+          f"{'met' if t_new <= TARGET_S else 'NOT met'}")
+    print(f"  previous generator  {t_old:8.3f} s")
+    print(f"  ratio previous / current: {t_old / t_new:.1f}")
+    print(f"  largest difference of the truth: mu {np.nanmax(np.abs(mu_new - mu_old)):.2e}")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
+    print("one application, 50 s at 100 Hz, in-process after a warm-up call")
     with tempfile.TemporaryDirectory() as tmp:
-        law = law_file(Path(tmp))
-        new0, old0 = current(law), reference(law)      # warm-up: derivation and compilation
-        t_new, new = timed(lambda: current(law, 1), args.repeat)
-        t_old, old = timed(lambda: reference(law, 1), 1)
-    mu_new, mu_old = new.truth["mu_law"].values, old.truth["mu_law"].values
-    theta_new, theta_old = new.truth["state_theta2"].values, old.truth["state_theta2"].values
-    print(f"one application, 50 s at 100 Hz, law {law.name}: {len(mu_new)} samples")
-    print(f"  current generator   {t_new:8.3f} s (best of {args.repeat})   target <= {TARGET_S} s: "
-          f"{'met' if t_new <= TARGET_S else 'NOT met'}")
-    print(f"  previous generator  {t_old:8.3f} s")
-    print(f"  ratio previous / current: {t_old / t_new:.1f}")
-    print(f"  largest difference: mu {np.nanmax(np.abs(mu_new - mu_old)):.2e}, "
-          f"theta2 {np.nanmax(np.abs(theta_new / theta_old - 1)):.2e} (relative)")
-    del new0, old0
+        _compare(law_file(Path(tmp)), args.repeat)
+    for name in ("ratestate.toml", "ostermeyer.toml"):   # laws linear in their states (exact steps)
+        _compare(ROOT / "modelgen" / "models" / name, args.repeat)
     return 0
 
 

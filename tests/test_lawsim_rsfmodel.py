@@ -48,9 +48,9 @@ def test_reference_arrays_reproduced(name):
 
 def test_the_convention_matters():
     """With linear interpolation the step at t = 10 s becomes a ramp from t = 9 s: the arrays
-    then differ by far more than their precision (the issue's 4.5e-5 ... 4.5e-4)."""
+    then differ by far more than their precision (measured 4e-3 ... 2e-2 in mu over the cases)."""
     case = CASES["TestDeiterichOneStateVar"]
     out = _simulate(case, hold="linear")
-    assert np.max(np.abs(out["mu"] - np.array(case["reference"]["mu"]))) > 1e-4
+    assert np.max(np.abs(out["mu"] - np.array(case["reference"]["mu"]))) > 1e-3
     # the displacement of the load point is the ZOH sum in rsfmodel, the trapezoid under linear
     assert out["x_lp"][10] == pytest.approx(14.5, abs=1e-9)
