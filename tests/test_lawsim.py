@@ -197,3 +197,26 @@ def test_generator_truth_is_the_simulated_law(tmp_path):
     v0 = tr["velocity"][0][np.isfinite(tr["mu_law"][0])][0]
     assert tr["state_theta1"][0][np.isfinite(tr["mu_law"][0])][0] == pytest.approx(proc.params["D_c1"][0] / v0,
                                                                                     rel=1e-9)
+
+
+def test_undeclared_sign_is_fitted_through_zero():
+    """Velocity-strengthening rate-and-state data (b = -0.006 < 0) fitted from the law's
+    positive default b = 0.018: b has no declared sign, so it is fitted as it is and found
+    negative (a log transform kept it positive whatever the data)."""
+    from lawdata import law_procedure
+
+    from modelgen import registry
+    from modelgen.identify.fit import fit_application, prepare
+
+    apps, truth = law_procedure("hoffmann_ratestate", "steps", n_apps=3, seed=21, duration=12.0,
+                                nominal={"b": -0.006}, speeds=(0.3, 0.6, 1.0, 1.6, 2.5), fixed=("v_0",),
+                                scatter=0.05)
+    law = prepare(registry.model("hoffmann_ratestate").law)
+    assert law.defaults["b"] > 0 and "b" not in law.signs and law.signs["a"] == 1
+    fits = [fit_application(a, law) for a in apps]
+    assert all(f.status == "ok" for f in fits)
+    b = np.array([f.params["b"] for f in fits])
+    se = np.array([np.sqrt(np.diag(f.covariance))[law.params.index("b")] for f in fits])
+    assert np.all(b < 0)
+    # measured: within 0.1, 3.0 and 1.2 standard errors of the truth
+    assert np.all(np.abs(b - truth["b"]) < 4 * se), (b, truth["b"], se)
