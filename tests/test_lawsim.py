@@ -135,6 +135,11 @@ def test_cli_simulate(tmp_path, capsys):
                        *columns, *extra, *args])
         err = capsys.readouterr().err
         assert status == 2 and message in err and "Traceback" not in err, (args, err)
+    (tmp_path / "text.csv").write_text("time,velocity\n0,1\n0.3,x\n")
+    assert main(["simulate", "ratestate.toml", "--inputs", str(tmp_path / "text.csv")]) == 2
+    assert "column 'velocity' is not numeric: row 2 holds 'x'" in capsys.readouterr().err
+    assert main(["simulate", "nolaw.toml", "--inputs", str(tmp_path / "text.csv")]) == 2
+    assert "nolaw.toml: no such law file (shipped laws: coulomb.toml" in capsys.readouterr().err
     (tmp_path / "back.csv").write_text("time,velocity\n0,1\n1,1\n0.5,1\n")
     assert main(["simulate", "ratestate.toml", "--inputs", str(tmp_path / "back.csv")]) == 2
     assert "time does not increase at row 3" in capsys.readouterr().err

@@ -24,8 +24,12 @@ def _law_path(law) -> Path:
     from ..models import __file__ as models_init
 
     path = Path(law)
-    if not path.exists() and path.parent == Path(".") and (Path(models_init).parent / path.name).is_file():
-        return Path(models_init).parent / path.name     # a shipped law by its bare file name
+    shipped = Path(models_init).parent
+    if not path.exists() and path.parent == Path(".") and (shipped / path.name).is_file():
+        return shipped / path.name     # a shipped law by its bare file name
+    if not path.exists():
+        laws = sorted(f.name for f in shipped.glob("*.toml") if "[law]" in f.read_text(encoding="utf-8"))
+        raise UserError(f"no such law file (shipped laws: {', '.join(laws)})", source=str(path))
     return path
 
 
@@ -121,7 +125,9 @@ def _column(frame, name: str, candidates, source: str) -> np.ndarray:
             try:
                 values = np.asarray(frame[column], dtype=np.float64)
             except (TypeError, ValueError):
-                raise UserError(f"column {column!r} is not numeric", source=source) from None
+                row = next((i for i, v in enumerate(frame[column]) if not _is_number(v)), 0)
+                raise UserError(f"column {column!r} is not numeric: row {row + 1} holds "
+                                f"{str(frame[column][row])[:40]!r}", source=source) from None
             bad = np.flatnonzero(~np.isfinite(values))
             if bad.size:
                 raise UserError(f"column {column!r}: no value at row {int(bad[0]) + 1} ({bad.size} row(s) without a "
@@ -129,6 +135,14 @@ def _column(frame, name: str, candidates, source: str) -> np.ndarray:
             return values
     raise UserError(f"missing column {' or '.join(repr(c) for c in dict.fromkeys(candidates))} (for {name}); "
                     f"columns present: {', '.join(map(str, frame))}", source=source)
+
+
+def _is_number(value) -> bool:
+    try:
+        float(value)
+    except (TypeError, ValueError):
+        return value is None
+    return True
 
 
 def _parameters(fns, params: Mapping | None, where: str) -> list[float]:
