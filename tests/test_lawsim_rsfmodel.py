@@ -54,3 +54,22 @@ def test_the_convention_matters():
     assert np.max(np.abs(out["mu"] - np.array(case["reference"]["mu"]))) > 1e-3
     # the displacement of the load point is the ZOH sum in rsfmodel, the trapezoid under linear
     assert out["x_lp"][10] == pytest.approx(14.5, abs=1e-9)
+
+
+def test_generator_finds_every_start_state(tmp_path):
+    """``data synth --law`` with a spring-slider law (mapped to the rig's velocity) starts at
+    the steady state of the first input: theta_i = D_c_i / v (times 2 for Perrin-Rice-Zheng).
+    The previous relaxation alone found none for these laws (nor for spring_perrin.toml)."""
+    from modelgen.data import synth
+
+    for source in (HERE / "spring_nagata.toml", HERE / "spring_perrin2.toml", HERE / "spring_ruina2.toml"):
+        text = source.read_text().replace('[states.x_lp]\nunit = "um"\ndescription = "load-point displacement"\n'
+                                          'rate = "v_lp"\n', "")
+        law = tmp_path / source.name
+        law.write_text(text + '\n[measured]\nv_lp = "velocity"\ncoefficient = "mu"\n')
+        proc = synth.generate(1, duration=5.0, law=law, schedule="velocity_steps")
+        v0 = proc.truth["velocity"][0, 0]
+        factor = 2.0 if "perrin" in source.name else 1.0
+        for name in [k for k in proc.truth if k.startswith("state_theta")]:
+            d_c = proc.params["D_c" + name[len("state_theta"):]][0]
+            assert proc.truth[name][0, 0] == pytest.approx(factor * d_c / v0, rel=1e-9), (source.name, name)
