@@ -638,5 +638,10 @@ def compiled(law) -> CompiledLaw:
     spec = law if isinstance(law, LawSpec) else read_law(Path(law))
     key = (str(spec.path), hashlib.sha256(Path(spec.path).read_bytes()).hexdigest())
     if key not in _COMPILED:
-        _COMPILED[key] = compile_law(friction_law(spec)[0], source=str(spec.path))
+        SYMBOLIC[key] = friction_law(spec)[0]
+        _COMPILED[key] = compile_law(SYMBOLIC[key], source=str(spec.path))
     return _COMPILED[key]
+
+
+#: the symbolic laws behind :data:`_COMPILED` (same keys), for other compilations of the same law
+SYMBOLIC: dict = {}
