@@ -80,8 +80,8 @@ def test_linear_hold_is_the_shared_default():
 
 
 def test_linear_inputs_are_integrated_exactly():
-    """theta' = 1 - v theta / D_c with v ramping linearly: against the closed form."""
-    t = np.linspace(0.0, 4.0, 9)
+    """theta' = 1 - v theta / D_c with v ramping linearly, sampled irregularly: against the closed form."""
+    t = np.array([0.0, 0.3, 0.35, 1.2, 2.0, 2.05, 3.1, 4.0])     # irregular stamps
     v = 0.5 + 0.25 * t
     out = modelgen.simulate_law("ratestate.toml", {"time": t, "velocity": v}, initial_state={"theta": 2.0},
                                 rtol=1e-12, atol=1e-14)
