@@ -33,14 +33,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import UserError
+from ..lawsim import hold as _hold
 
+#: the input convention between samples (shared with the fits: :mod:`modelgen.lawsim.hold`)
+INPUT_HOLD = _hold.DEFAULT
 #: relative tolerance of the sub-stepped nonlinear integration: the step-doubling estimate of
 #: the second-order result's error; the accepted, extrapolated result is third order
 NONLINEAR_RTOL = 1e-5
 #: most sub-steps per sample step before a law counts as too stiff or unstable
 MAX_SUBSTEPS = 4096
-#: samples per vectorised time chunk
+#: samples per vectorised time chunk (at least; a small batch takes longer chunks, up to
+#: CHUNK_ELEMENTS samples x applications, so that one application is not stepped 32 samples at a time)
 CHUNK = 32
+CHUNK_ELEMENTS = 4096
 _TAYLOR_TOL = 1e-16
 
 
@@ -332,7 +337,7 @@ class Integrator:
             active = int(np.count_nonzero(lengths > k0 + 1))
             if active == 0:
                 break
-            K = int(min(CHUNK, lengths[0] - 1 - k0))
+            K = int(min(max(CHUNK, CHUNK_ELEMENTS // active), lengths[0] - 1 - k0))
             sub = apps_sorted[:active]
             ys = [v[:, :active] for v in y]
             ks = np.arange(k0, k0 + K + 1)
@@ -361,7 +366,7 @@ class Integrator:
         """Exact steps of a linear law over one chunk; y: n arrays (C, B), updated in place.
         Returns n arrays (K, C, B) of the states after each step (or None)."""
         # step-major (K, B) arrays: each step reads contiguous rows
-        mid = [np.ascontiguousarray((0.5 * (a[:, 1:] + a[:, :-1])).T) for a in u]
+        mid = [np.ascontiguousarray(_hold.interval_mean(a[:, :-1], a[:, 1:], INPUT_HOLD).T) for a in u]
         A, b = self.law.affine(mid, self._p(apps, shape_tail=0))
         h = self.dt * mask.T
         X = [[None if e is None else np.broadcast_to(e, h.shape) * h for e in row] for row in A]
@@ -396,7 +401,7 @@ class Integrator:
         step = h / substeps
         for j in range(substeps):
             theta = (j + 0.5) / substeps
-            u = [a + theta * (b - a) for a, b in zip(u0, u1)]
+            u = [_hold.at_fraction(a, b, theta, INPUT_HOLD) for a, b in zip(u0, u1)]
             f, J = self.law.rates_and_jacobian(y, u, p)
             F = phi_step(J, f, step)
             y = [yi if Fi is None else yi + Fi for yi, Fi in zip(y, F)]
@@ -446,17 +451,22 @@ class Integrator:
     def steady_state(self, app: int, fixed: dict[int, float], guess) -> np.ndarray:
         """States of application ``app`` at rest with its first inputs, ``fixed`` states held.
 
-        Exponential Rosenbrock-Euler steps of growing length (for long steps they become
-        Newton steps) until the free rates vanish. Raises UserError if they do not.
+        The shared start-state solver first (:mod:`modelgen.lawsim.steady`: Newton,
+        pseudo-transient relaxation, continuation from a nearby steady state), then
+        exponential Rosenbrock-Euler steps of growing length (for long steps they become
+        Newton steps) until the free rates vanish. Raises UserError if neither settles.
         """
         n = len(self.law.states)
         apps = np.array([app])
         u = [a[:, 0] for a in self.inputs(apps, np.array([0]))]
         p = self._p(apps, shape_tail=0)
+        free = [i for i in range(n) if i not in fixed]
+        solved = self._steady_shared(u, p, fixed, guess)
+        if solved is not None:
+            return solved
         y = [np.array([[float(g)]]) for g in guess]
         for i, value in fixed.items():
             y[i] = np.array([[value]])
-        free = [i for i in range(n) if i not in fixed]
         h = 1e-3
         for _ in range(200):
             f, J = self.law.rates_and_jacobian(y, u, p)
@@ -475,8 +485,27 @@ class Integrator:
             h = min(h * 4.0, 1e9)
         names = ", ".join(self.law.states[i] for i in free)
         raise UserError(f"law {self.law.name!r}: no steady state of {names} at the first input of the "
-                        f"procedure; give start values in the procedure's [initial] table",
-                        source=self.law.source)
+                        f"procedure (neither Newton, relaxation nor continuation settles); give start values "
+                        f"in the procedure's [initial] table", source=self.law.source)
+
+    def _steady_shared(self, u, p, fixed, guess):
+        """Steady states by :func:`modelgen.lawsim.steady.steady_state`, or None."""
+        from ..lawsim.steady import NoSteadyState, steady_state
+
+        n = len(self.law.states)
+
+        def rates(x):
+            f = self.law.rates([np.array([[v]]) for v in x], u, p)
+            return np.array([0.0 if e is None else float(np.ravel(e)[0]) for e in f])
+
+        def jacobian(x):
+            J = self.law.jacobian([np.array([[v]]) for v in x], u, p)
+            return np.array([[0.0 if e is None else float(np.ravel(e)[0]) for e in row] for row in J]).reshape(n, n)
+
+        try:
+            return steady_state(rates, jacobian, np.asarray(guess, dtype=float), fixed)[0]
+        except NoSteadyState:
+            return None
 
 
 def carry_over(integrator: Integrator, first, pause, temperature_index, ambient: float,
@@ -609,5 +638,10 @@ def compiled(law) -> CompiledLaw:
     spec = law if isinstance(law, LawSpec) else read_law(Path(law))
     key = (str(spec.path), hashlib.sha256(Path(spec.path).read_bytes()).hexdigest())
     if key not in _COMPILED:
-        _COMPILED[key] = compile_law(friction_law(spec)[0], source=str(spec.path))
+        SYMBOLIC[key] = friction_law(spec)[0]
+        _COMPILED[key] = compile_law(SYMBOLIC[key], source=str(spec.path))
     return _COMPILED[key]
+
+
+#: the symbolic laws behind :data:`_COMPILED` (same keys), for other compilations of the same law
+SYMBOLIC: dict = {}
