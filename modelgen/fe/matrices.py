@@ -3,7 +3,7 @@
 Formats (chosen by the file's suffix):
 
 * ``.mat``: MATLAB v5/v7 (``scipy.io.loadmat``), ``"file.mat:variable"``;
-* ``.mtx``: Matrix Market (``scipy.io.mmread``), no variable;
+* ``.mtx``: Matrix Market (the strict reader :mod:`modelgen.fe.matrixmarket`), no variable;
 * ``.npz``: written by ``scipy.sparse.save_npz`` (no variable), or a NumPy archive
   (``numpy.savez``) member ``"file.npz:variable"``;
 * ``.npy``: one NumPy array, no variable.
@@ -42,12 +42,22 @@ def split_reference(text: str) -> tuple[str, str]:
     return file, variable
 
 
+#: largest number of rows or columns a matrix file may declare (index arrays of 10^8 rows take
+#: 800 MB per matrix; an FE model that size does not fit one machine's CEA)
+MAX_DIMENSION = 10**8
+#: largest array (bytes, as float64) a matrix file may declare
+MAX_BYTES = 4 * 2**30
+
+
 def read_matrix(reference: str, base: Path, *, source: str, key: str) -> sp.csr_matrix:
     """The matrix a ``"file:variable"`` reference names, relative to folder ``base``.
 
     Checks: the file exists and is readable in its format, the variable exists (the
-    message lists the variables present), the content is a 2-D numeric array or sparse
-    matrix with real finite entries.
+    message lists the variables present), the declared sizes are checked before anything
+    is allocated for them (:data:`MAX_DIMENSION`, :data:`MAX_BYTES`, and what the file's
+    bytes can hold), the content is a 2-D numeric array or sparse matrix with real finite
+    entries. Every dtype NumPy reads (float16/32/64 of either byte order, integers,
+    booleans, complex with zero imaginary part) comes back as native float64.
     """
     def fail(message: str) -> ModelFileError:
         return ModelFileError(f"key {key!r}: {message}", source=source)
@@ -62,76 +72,131 @@ def read_matrix(reference: str, base: Path, *, source: str, key: str) -> sp.csr_
     if not path.is_file():
         what = "is not a regular file" if path.exists() else "not found"
         raise fail(f"matrix file {file!r} {what} ({path})")
+    what = f"{file}" + (f":{variable}" if variable else "")
     try:
         value = _load(path, suffix, variable, fail)
+        return _checked(value, fail, what)
     except ModelFileError:
         raise
-    except (OSError, ValueError, TypeError, KeyError, NotImplementedError, zipfile.BadZipFile,
-            EOFError, IndexError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise fail(f"cannot read matrix file {file!r} as {suffix}: {first}") from None
     except MemoryError:
         raise fail(f"matrix file {file!r} declares more data than fits in memory") from None
-    return _checked(value, fail, f"{file}" + (f":{variable}" if variable else ""))
+    except Exception as exc:  # noqa: BLE001 - any reader failure on a corrupt file is one line naming it
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise fail(f"cannot read matrix file {file!r} as {suffix}: {first}") from None
 
 
 def _load(path: Path, suffix: str, variable: str, fail):
+    if path.stat().st_size == 0:
+        raise fail(f"matrix file {path.name!r} is empty (0 bytes)")
     if suffix == ".mat":
-        import scipy.io
-
-        if not variable:
-            raise fail(f"name the variable of {path.name!r}: \"{path.name}:NAME\" "
-                       f"(variables: {', '.join(_mat_variables(path)) or 'none'})")
-        try:
-            content = scipy.io.loadmat(str(path), variable_names=[variable])
-        except NotImplementedError:
-            raise fail(f"{path.name!r} is a MATLAB v7.3 (HDF5) file, which is not read: save it with "
-                       "save(file, ..., '-v7') or export the matrices as Matrix Market (.mtx)") from None
-        if variable not in content:
-            raise fail(f"variable {variable!r} not in {path.name!r} "
-                       f"(variables: {', '.join(_mat_variables(path)) or 'none'})")
-        return content[variable]
+        return _load_mat(path, variable, fail)
     if suffix == ".mtx":
-        import scipy.io
-
         if variable:
             raise fail(f"a Matrix Market file holds one matrix: drop ':{variable}'")
-        _check_matrix_market_size(path, fail)
-        return scipy.io.mmread(str(path))
+        from .matrixmarket import read_matrix_market
+
+        return read_matrix_market(path, fail, MAX_DIMENSION)
     if suffix == ".npy":
         if variable:
             raise fail(f"a .npy file holds one array: drop ':{variable}'")
+        with open(path, "rb") as handle:
+            shape, _ = _npy_header(handle)
+            _check_declared(path, shape, fail, dense=True, stored=path.stat().st_size)
         return np.load(str(path), allow_pickle=False)
-    with np.load(str(path), allow_pickle=False) as archive:
-        members = list(archive.files)
+    with zipfile.ZipFile(str(path)) as archive:
+        members = [name[:-4] if name.endswith(".npy") else name for name in archive.namelist()]
         if not variable and {"format", "shape", "data"} <= set(members):
-            return sp.load_npz(str(path))
+            return _sparse_npz(path, archive, fail)
         if not variable:
             raise fail(f"name the array of {path.name!r}: \"{path.name}:NAME\" (arrays: {', '.join(members)})")
         if variable not in members:
             raise fail(f"array {variable!r} not in {path.name!r} (arrays: {', '.join(members) or 'none'})")
-        return archive[variable]
+        return _npz_member(path, archive, variable, fail)
 
 
-def _check_matrix_market_size(path: Path, fail) -> None:
-    """Refuse a pattern file (no values) and a Matrix Market header that declares more values than the file can hold
-    (each value takes at least 2 bytes, each coordinate entry at least 4), before
-    anything is allocated for them."""
+def _load_mat(path: Path, variable: str, fail):
+    """A variable of a MATLAB v5/v7 file, its declared shape checked before it is read."""
     import scipy.io
 
-    rows, cols, entries, layout, field, symmetry = scipy.io.mminfo(str(path))
-    if field == "pattern":
-        raise fail(f"{path.name!r} is a pattern Matrix Market file: it holds positions, no values "
-                   "(write the matrix with field real or integer)")
-    if layout == "array":
-        n = rows * (rows + 1) // 2 if symmetry != "general" and rows == cols else rows * cols
-        least = 2 * n
-    else:
-        n, least = entries, 4 * entries
-    size = path.stat().st_size
-    if least > size:
-        raise fail(f"{path.name!r} declares {rows} x {cols} with {n} values, more than its {size} bytes can hold "
-                   "(a truncated or corrupt file)")
+    if not variable:
+        raise fail(f"name the variable of {path.name!r}: \"{path.name}:NAME\" "
+                   f"(variables: {', '.join(_mat_variables(path)) or 'none'})")
+    try:
+        listed = scipy.io.whosmat(str(path))
+    except NotImplementedError:
+        raise fail(f"{path.name!r} is a MATLAB v7.3 (HDF5) file, which is not read: save it with "
+                   "save(file, ..., '-v7') or export the matrices as Matrix Market (.mtx)") from None
+    shapes = {name: (shape, kind) for name, shape, kind in listed}
+    if variable not in shapes:
+        raise fail(f"variable {variable!r} not in {path.name!r} (variables: {', '.join(shapes) or 'none'})")
+    shape, kind = shapes[variable]
+    _check_declared(path, tuple(int(v) for v in shape), fail, dense=kind != "sparse")
+    content = scipy.io.loadmat(str(path), variable_names=[variable])
+    if variable not in content:
+        raise fail(f"variable {variable!r} of {path.name!r} could not be read (class {kind})")
+    return content[variable]
+
+
+def _npy_header(handle) -> tuple[tuple[int, ...], np.dtype]:
+    """``(shape, dtype)`` of the ``.npy`` stream at ``handle`` (its header only)."""
+    version = np.lib.format.read_magic(handle)
+    reader = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}.get(version)
+    if reader is None:
+        raise ValueError(f"unsupported .npy format version {version}")
+    shape, _, dtype = reader(handle)
+    return tuple(int(v) for v in shape), dtype
+
+
+def _npz_member(path: Path, archive: zipfile.ZipFile, member: str, fail, dense: bool = True) -> np.ndarray:
+    """One array of a NumPy archive, its declared shape checked before it is read."""
+    name = member + ".npy" if member + ".npy" in archive.namelist() else member
+    with archive.open(name) as handle:
+        shape, _ = _npy_header(handle)
+    _check_declared(path, shape, fail, dense=dense, what=f"array {member!r}")
+    with archive.open(name) as handle:
+        return np.lib.format.read_array(handle, allow_pickle=False)
+
+
+def _sparse_npz(path: Path, archive: zipfile.ZipFile, fail) -> sp.spmatrix:
+    """A ``scipy.sparse.save_npz`` archive (csr, csc or coo; others through scipy), every
+    member's declared size checked before it is read; data of any real dtype."""
+    fmt = _npz_member(path, archive, "format", fail).item()
+    fmt = fmt.decode() if isinstance(fmt, bytes) else str(fmt)
+    shape = tuple(int(v) for v in _npz_member(path, archive, "shape", fail).reshape(-1))
+    if len(shape) != 2 or min(shape) < 0:
+        raise fail(f"{path.name!r}: a sparse matrix of shape {shape}")
+    _check_declared(path, shape, fail, dense=False)
+    data = _npz_member(path, archive, "data", fail, dense=False)
+    data = np.asarray(data, dtype=np.complex128 if data.dtype.kind == "c" else np.float64) \
+        if data.dtype.kind in "biufc" else data
+    if fmt in ("csr", "csc"):
+        indices = _npz_member(path, archive, "indices", fail, dense=False)
+        indptr = _npz_member(path, archive, "indptr", fail, dense=False)
+        cls = sp.csr_matrix if fmt == "csr" else sp.csc_matrix
+        return cls((data, indices, indptr), shape=shape)
+    if fmt == "coo":
+        rows = _npz_member(path, archive, "row", fail, dense=False)
+        cols = _npz_member(path, archive, "col", fail, dense=False)
+        return sp.coo_matrix((data, (rows, cols)), shape=shape)
+    return sp.load_npz(str(path))
+
+
+def _check_declared(path: Path, shape: tuple, fail, dense: bool, stored: int | None = None,
+                    what: str = "") -> None:
+    """Refuse, before allocating, a declared shape beyond :data:`MAX_DIMENSION` per axis or,
+    for a dense array, beyond :data:`MAX_BYTES` (as float64) or the ``stored`` bytes of the file."""
+    label = f"{path.name!r}" + (f" {what}" if what else "")
+    if any(v > MAX_DIMENSION for v in shape[:2]):
+        raise fail(f"{label} declares shape {' x '.join(map(str, shape))}: more than {MAX_DIMENSION:.0e} rows or "
+                   "columns is refused (a corrupt file, or a model too large for a CEA on one machine)")
+    if dense:
+        count = int(np.prod([int(v) for v in shape], dtype=object)) if shape else 1
+        if count * 8 > MAX_BYTES:
+            raise fail(f"{label} declares {' x '.join(map(str, shape))} values ({count * 8 / 2**30:.3g} GiB as "
+                       f"float64), more than the {MAX_BYTES / 2**30:g} GiB limit")
+        if stored is not None and count > stored:
+            raise fail(f"{label} declares {' x '.join(map(str, shape))} values, more than its {stored} bytes can "
+                       "hold (a truncated or corrupt file)")
 
 
 def _mat_variables(path: Path) -> list[str]:
@@ -145,7 +210,9 @@ def _mat_variables(path: Path) -> list[str]:
 
 def _checked(value, fail, what: str) -> sp.csr_matrix:
     if sp.issparse(value):
-        matrix = sp.csr_matrix(value)
+        if value.dtype.kind not in "biufc":
+            raise fail(f"{what} is not numeric (type {value.dtype})")
+        matrix = sp.csr_matrix(value.astype(_native(value.dtype)))
     else:
         array = np.asarray(value)
         if array.dtype == object or array.dtype.kind not in "biufc":
@@ -154,7 +221,7 @@ def _checked(value, fail, what: str) -> sp.csr_matrix:
             array = array.reshape(1, -1)
         if array.ndim != 2:
             raise fail(f"{what} has {array.ndim} dimensions (expected a 2-D matrix)")
-        matrix = sp.csr_matrix(array)
+        matrix = sp.csr_matrix(np.asarray(array, dtype=_native(array.dtype)))
     if matrix.dtype.kind not in "biufc":
         raise fail(f"{what} is not numeric (type {matrix.dtype})")
     if matrix.dtype.kind == "c":
@@ -174,6 +241,12 @@ def _checked(value, fail, what: str) -> sp.csr_matrix:
     matrix.eliminate_zeros()
     matrix.sort_indices()
     return matrix
+
+
+def _native(dtype: np.dtype) -> type:
+    """The native dtype a matrix of ``dtype`` is computed in: complex128 or float64 (float16,
+    float32, big-endian, integer and boolean arrays are converted exactly)."""
+    return np.complex128 if np.dtype(dtype).kind == "c" else np.float64
 
 
 def symmetry_defect(matrix: sp.csr_matrix, sign: int) -> float:
