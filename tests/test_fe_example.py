@@ -186,3 +186,21 @@ def test_reuse_and_compression_of_a_reduced_model(example, reduced):
         assert a.size == b.size and np.abs(a - b).max() / np.abs(a).max() < 1e-7
     c = compare(small, model.evaluator(), {"Omega": [45.0], "mu": [0.7]})[0]
     assert c["error"] < 1e-5 and c["stable_full"] == c["stable_reduced"]
+
+
+def test_written_model_files_name_the_shipped_law_by_name(tmp_path):
+    """No absolute install path in written model files (they load after the install moves)."""
+    from modelgen import paths
+    from modelgen.fe import m0
+    from modelgen.fe.example import write_example
+
+    files = write_example(tmp_path / "ex", n_disc=6, n_pad=2)
+    m0_model = m0.write_model(tmp_path / "matrices", tmp_path / "m0")
+    for path in (files["coulomb"], files["ostermeyer"], m0_model):
+        text = path.read_text()
+        assert str(paths.models_dir()) not in text and "site-packages" not in text
+    assert 'friction = "coulomb.toml"' in m0_model.read_text()
+    assert 'friction = "ostermeyer.toml"' in files["ostermeyer"].read_text()
+    assert modelgen.load_model(files["ostermeyer"]).law.name == "ostermeyer"
+    mech = (tmp_path / "m0" / "m0_mechanics.toml").read_text()
+    assert 'D = "D1 - DR + (mu/mu_ref)*(Omega_ref/Omega)*DR' in mech and "sensitivity = { mu_ref = [0.3, 0.5] }" in mech

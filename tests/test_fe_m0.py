@@ -34,3 +34,59 @@ def test_m0_full_solve_in_the_band(model):
     assert np.abs(other.eigenvalues - result.eigenvalues).max() / np.abs(result.eigenvalues).max() < 1e-10
     # the unstable modes (Hz) as listed in docs/fe.md
     np.testing.assert_allclose(np.sort(unstable.imag / (2 * np.pi)), [784.99, 2769.23, 4179.08, 5790.14], rtol=1e-5)
+
+
+def independent_assembly(omega, mu, mu_ref=0.4, omega_ref=1.0, f_ref=1600.0):
+    """M0's (M, D, K) straight from scipy.io.loadmat, the whole friction term scaled by kappa
+    (../shared/brake-fe/m0/README.md)."""
+    import scipy.io
+    import scipy.sparse as sp
+
+    files = {"M1": "BMLL", "D1": "BDLL", "DG": "BYLL", "DR": "BDIWLL", "D4": "BHLL", "K1": "BKLL",
+             "KR": "BKQLL", "KG": "BWLL"}
+    m = {k: sp.csr_matrix(scipy.io.loadmat(str(FOLDER / f"{v}00.mat"))[v], dtype=float) for k, v in files.items()}
+    kappa = mu / mu_ref
+    D = m["D1"] - m["DR"] + kappa * (omega_ref / omega) * m["DR"] + (omega / omega_ref) * m["DG"] \
+        + m["D4"] / (2 * np.pi * f_ref)
+    K = m["K1"] + kappa * m["KR"] + ((omega / omega_ref) ** 2 - 1) * m["KG"]
+    return m["M1"], D, K, m
+
+
+def test_m0_assembly_equals_an_independent_one_at_mu_03_and_06(model):
+    omega = 4 * np.pi
+    M, D, K = model.evaluator().matrices({"Omega": omega, "mu": [0.3, 0.6]})
+    for i, mu in enumerate((0.3, 0.6)):
+        mine = independent_assembly(omega, mu)
+        for ours, theirs in zip((M[i], D[i], K[i]), mine[:3]):
+            assert abs(ours - theirs).max() <= 1e-14 * abs(theirs).max()
+    m = mine[3]
+    assert abs(m["D1"] - m["DR"]).max() == 0   # the files' D1 is the friction damping at Omega_ref
+    # the friction damping DR*Omega_ref/Omega scales with the coefficient: it doubles from 0.3 to 0.6
+    friction = (D[1] - D[0]) - (0.6 - 0.3) / 0.4 / omega * m["DR"]
+    assert abs(friction).max() <= 1e-13 * abs(m["DR"]).max() / omega
+
+
+def test_m0_eigenvalues_at_mu_06_agree_with_an_independent_solve(model):
+    """modelgen's region eigenvalues at (4 pi, 0.6) are eigenvalues of the independent
+    assembly: inverse iteration with that assembly's own LU converges to each, and its
+    residual is at round-off."""
+    import scipy.sparse.linalg as sla
+
+    omega = 4 * np.pi
+    lam = model.evaluator().eigenvalues({"Omega": omega, "mu": 0.6})[0]
+    assert lam.size >= 15 and np.all(np.isfinite(lam))
+    M, D, K, _ = independent_assembly(omega, 0.6)
+    rng = np.random.default_rng(0)
+    for value in lam[:3]:   # the three largest real parts, where a verdict is decided
+        shift = value * (1 + 1e-7)
+        P = (shift ** 2 * M + shift * D + K).tocsc().astype(complex)
+        lu = sla.splu(P)
+        x = rng.standard_normal(M.shape[0]) + 0j
+        for _ in range(3):
+            x = lu.solve(x)
+            x /= np.linalg.norm(x)
+        # Rayleigh-quotient-like refinement: the QEP root nearest the shift along x
+        a, b, c = x.conj() @ (M @ x), x.conj() @ (D @ x), x.conj() @ (K @ x)
+        roots = np.roots([a, b, c])
+        refined = roots[np.argmin(np.abs(roots - value))]
+        assert abs(refined - value) <= 1e-8 * abs(value)

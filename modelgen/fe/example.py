@@ -40,11 +40,12 @@ import numpy as np
 import scipy.io
 import scipy.sparse as sp
 
-from .. import paths
 
 MECHANICS = """\
 # Pad on an elastic disc strip: a small FE-like brake written by modelgen.fe.example
 # ({n} DOF: {n_disc} disc nodes, {n_pad} pad nodes, two displacements each).
+# Friction convention: mu enters only through the circulatory stiffness kappa_R*mu*KR (KR is
+# the friction stiffness per unit coefficient), so scaling mu scales the whole friction term.
 
 [mechanics]
 name = "pad_on_strip"
@@ -104,6 +105,10 @@ reason = "not sliding (v_r <= 0)"
 """
 
 MODEL = """\
+# The pad-on-strip example with {law} friction. The law is the shipped file {law}.toml, named
+# by its name (found among modelgen's shipped model files when none lies beside this file).
+# Friction convention: the coefficient enters only as kappa_R*mu*KR in the mechanics file
+# (no friction damping matrix), so the whole friction term scales with mu.
 [model]
 name = "pad_on_strip_{law}"
 title = "Pad on an elastic disc strip, {law} friction"
@@ -190,7 +195,6 @@ def write_example(folder, n_disc: int = 100, n_pad: int = 10) -> dict[str, Path]
     out = {"mechanics": mechanics}
     for law, defaults in (("coulomb", "\n[defaults]\nmu = 0.3\n"), ("ostermeyer", OSTERMEYER_DEFAULTS)):
         path = folder / f"pad_on_strip_{law}.toml"
-        path.write_text(MODEL.format(law=law, path=(paths.models_dir() / f"{law}.toml").as_posix(),
-                                     defaults=defaults))
+        path.write_text(MODEL.format(law=law, path=f"{law}.toml", defaults=defaults))
         out[law] = path
     return out

@@ -24,7 +24,13 @@ MECHANICS = """\
 # M0: academic disc brake, 4669 DOF (Graebner, Mehrmann, Quraishi, Schroeder, von Wagner,
 # ZAMM 96(12), 2016, section 5.1); matrices from nae9on/BrakeSqueal0.1 (BSD-3-clause).
 # Assumption: the matrices were built with the friction coefficient mu_ref; a coefficient
-# mu scales the friction-induced matrices KR and DR by mu/mu_ref.
+# mu scales the whole friction term by kappa = mu/mu_ref.
+# Convention: BDLL (D1) and BDIWLL (DR) are bitwise identical: D1 is the friction damping
+# at Omega_ref (not material damping), the friction damping at Omega is DR*Omega_ref/Omega,
+# so D = (D1 - DR) + kappa*DR*Omega_ref/Omega + DG*Omega/Omega_ref + D4/(2 pi f_ref) and
+# K = K1 + kappa*KR + KGeo*((Omega/Omega_ref)**2 - 1); at kappa = 1 the source's assembly.
+# Matrix paths are absolute (the folder the matrices were found in); the friction law is
+# the shipped file named by its name.
 
 [mechanics]
 name = "m0"
@@ -50,15 +56,16 @@ tolerance = 1e-12
 
 [assembly]
 M = "M1"
-D = "D1 + (Omega/Omega_ref)*DG + (mu/mu_ref)*(Omega_ref/Omega - 1)*DR + D4/(6.283185307179586*f_ref)"
+D = "D1 - DR + (mu/mu_ref)*(Omega_ref/Omega)*DR + (Omega/Omega_ref)*DG + D4/(6.283185307179586*f_ref)"
 K = "K1 + (mu/mu_ref)*KR + ((Omega/Omega_ref)**2 - 1)*KG"
 
 [analysis]
 region = [{region}]
 assumptions = [
   "KR and DR hold Coulomb friction at the coefficient mu_ref the matrices were built with (not stated by the source).",
-  "mu_ref = 0.4 is assumed; a coefficient mu scales KR and DR by mu/mu_ref (contact pattern unchanged).",
+  "mu_ref = 0.4 is assumed; mu scales the whole friction term (KR, DR*Omega_ref/Omega) by mu/mu_ref.",
 ]
+sensitivity = {{ mu_ref = [0.3, 0.5] }}
 
 [[validity]]
 condition = "Omega > 0"
@@ -66,6 +73,8 @@ reason = "disc at rest (Omega <= 0)"
 """
 
 MODEL = """\
+# M0 with Coulomb friction: the law is the shipped file coulomb.toml, named by its name
+# (resolved among modelgen's shipped model files when no file of that name lies beside this one).
 [model]
 name = "m0_coulomb"
 title = "M0 disc brake with Coulomb friction"
@@ -98,5 +107,5 @@ def write_model(matrix_dir: Path, out_dir: Path) -> Path:
     (out_dir / "m0_mechanics.toml").write_text(MECHANICS.format(matrices=matrices,
                                                                 region=", ".join(map(str, REGION))))
     model = out_dir / "m0_coulomb.toml"
-    model.write_text(MODEL.format(law=(paths.models_dir() / "coulomb.toml").as_posix()))
+    model.write_text(MODEL.format(law="coulomb.toml"))
     return model

@@ -12,7 +12,9 @@ A matrix mechanics file describes a linearised structure by FE matrices (see
     [friction]    coefficient = "mu"; force = affine vector expression (df/dmu, optional)
     [contact.Q]   value (operating point), displacement, velocity (row vectors; optional)
     [analysis]    region = [re_lo, re_hi, im_lo, im_hi] (default region); ranges = { name = [lo, hi] }
-                  (the study's aleatory operating ranges); assumptions = ["...", ...] (shown in reports)
+                  (the study's aleatory operating ranges); assumptions = ["...", ...] (shown in reports);
+                  sensitivity = { name = [v1, v2, ...] } (the study's P(stable) re-evaluated with
+                  an assumed parameter at each value)
     [[validity]]  conditions on parameters, definitions, the coefficient and contact values
 
 The composed model file is the same ``[model]`` file as for symbolic mechanics.
@@ -46,6 +48,8 @@ from . import affine
 KIND = "matrices"
 ASSEMBLY_KEYS = ("M", "D", "K")
 DEFAULT_SYMMETRY_TOLERANCE = 1e-10
+#: at most this many alternative values per ``[analysis] sensitivity`` parameter
+MAX_SENSITIVITY_VALUES = 9
 
 
 @dataclass(frozen=True)
@@ -92,6 +96,9 @@ class MatrixMechanicsSpec:
     ranges: dict = field(default_factory=dict)
     #: ``[analysis] assumptions``: statements the report shows beside the FE results
     assumptions: tuple[str, ...] = ()
+    #: ``[analysis] sensitivity``: parameter -> alternative values (tuple of floats) of an
+    #: assumed parameter; the study reports P(stable) at each (:mod:`modelgen.fe.study`)
+    sensitivity: dict = field(default_factory=dict)
 
 
 # --------------------------------------------------------------------------- detection
@@ -142,11 +149,11 @@ def read_matrix_mechanics(path: Path) -> MatrixMechanicsSpec:
     force = None
     if "force" in friction:
         force = _affine(file, friction["force"], "friction.force", scalars | set(contact), matrices)
-    region, ranges, assumptions = _analysis(file, parameters)
+    region, ranges, assumptions, sensitivity = _analysis(file, parameters)
     validity = file.conditions(scalars | set(contact), set())
     return MatrixMechanicsSpec(name, file.text(head, "title", "mechanics", False, name), path, parameters,
                                definitions, matrices, symmetric, skew, tolerance, assembly, coefficient, force,
-                               contact, validity, region, file.doc, ranges, assumptions)
+                               contact, validity, region, file.doc, ranges, assumptions, sensitivity)
 
 
 def _matrix_table(file: ModelFile, names: set[str]) -> dict[str, str]:
@@ -233,9 +240,10 @@ def _contact(file: ModelFile, scalars: set[str], names: set[str], matrices: dict
 
 
 def _analysis(file: ModelFile, parameters: dict) -> tuple:
-    """``[analysis]``: the default region, the study's operating ranges and the assumptions."""
+    """``[analysis]``: the default region, the study's operating ranges, the assumptions and
+    the sensitivity values."""
     table = file.table("analysis")
-    file.unknown_keys(table, {"region", "ranges", "assumptions"}, "analysis")
+    file.unknown_keys(table, {"region", "ranges", "assumptions", "sensitivity"}, "analysis")
     region = None
     if "region" in table:
         value = table["region"]
@@ -248,7 +256,15 @@ def _analysis(file: ModelFile, parameters: dict) -> tuple:
     assumptions = table.get("assumptions", [])
     if not isinstance(assumptions, list) or not all(isinstance(item, str) and item.strip() for item in assumptions):
         raise file.fail("analysis.assumptions", "expected an array of non-empty strings")
-    return region, ranges, tuple(item.strip() for item in assumptions)
+    sensitivity = {}
+    for pname, value, where in file.parameter_entries("analysis.sensitivity", parameters):
+        if not isinstance(value, list) or not 1 <= len(value) <= MAX_SENSITIVITY_VALUES:
+            raise file.fail(where, f"expected an array of 1 to {MAX_SENSITIVITY_VALUES} values of {pname!r}")
+        values = tuple(file.number(item, where) for item in value)
+        if len(set(values)) != len(values):
+            raise file.fail(where, f"a value is given twice: {list(values)}")
+        sensitivity[pname] = values
+    return region, ranges, tuple(item.strip() for item in assumptions), sensitivity
 
 
 def check_region(region, *, source: str = "region", key: str = "region") -> tuple[float, float, float, float]:

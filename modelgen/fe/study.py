@@ -69,7 +69,10 @@ class FEStudyOptions:
     second-level reduction (:meth:`~modelgen.fe.reduce.ReducedEvaluator.compressed`; None:
     17 for one axis (the coefficient), 5 for two, 3 for more, used when the study has at
     least 4 sets per compression set; 0: off); ``region``: None for the model file's;
-    ``cea``: :class:`~modelgen.fe.cea.CEAOptions` of the full solves.
+    ``cea``: :class:`~modelgen.fe.cea.CEAOptions` of the full solves; ``sensitivity``: name
+    -> alternative values of assumed mechanics parameters (None: the mechanics file's
+    ``[analysis] sensitivity``; ``{}``: none), the nominal sets re-evaluated at each value
+    (:meth:`FEStability.sensitivity`).
     """
 
     values: dict = field(default_factory=dict)
@@ -83,6 +86,7 @@ class FEStudyOptions:
     compress: int | None = None
     region: tuple | None = None
     cea: CEAOptions | None = None
+    sensitivity: dict | None = None
 
     def __post_init__(self):
         if self.solver not in SOLVERS:
@@ -128,10 +132,13 @@ _TRIED_COEFFICIENTS = np.linspace(0.0, 2.0, 201)
 
 def check_operating(model, options: FEStudyOptions) -> None:
     """Refuse, before any work, operating parameters (fixed, defaults, or every one of 9
-    points per range and their combinations) at which the mechanics' validity conditions
-    fail for every coefficient of friction in [0, 2]: no application could be evaluated.
-    One line naming the condition's reason and the values."""
+    points per range and their combinations) at which no application could be evaluated:
+    the mechanics' validity conditions fail for every coefficient of friction in [0, 2], or
+    the validity holds but the QEP cannot be solved at any of them in (0, 2] (a NaN or infinite
+    assembly coefficient, an overflowing term, an unconnected DOF:
+    :meth:`~modelgen.fe.system.MatrixSystem.problems`). One line naming the reason and the values."""
     step = FEStability(model, options)
+    step.sensitivity_values()
     system = model.system
     axes = {k: np.linspace(lo, hi, 9) for k, (lo, hi) in sorted(step.ranges.items())}
     points = [{**step.fixed, **point} for point in _product(axes)]
@@ -141,17 +148,28 @@ def check_operating(model, options: FEStudyOptions) -> None:
                                    for k in names if k in model.parameters})
     mu = np.tile(_TRIED_COEFFICIENTS, len(points))
     conditions = system.scalars.validity(P[system.mech_rows], mu)
-    if not conditions:
-        return
-    holds = np.logical_and.reduce([ok for _, ok in conditions])
-    if holds.any():
-        return
-    reasons = [why for why, ok in conditions if not ok.any()] or [conditions[0][0]]
+    holds = np.logical_and.reduce([ok for _, ok in conditions]) if conditions else np.ones(mu.size, dtype=bool)
     given = {**step.fixed, **{k: f"{lo:g}:{hi:g}" for k, (lo, hi) in step.ranges.items()}}
     at = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in sorted(given.items()))
-    raise UserError(f"model {model.name!r}: at {at or 'the default parameters'} the mechanics' validity fails for "
-                    f"every coefficient of friction in [0, 2] ({reasons[0]}): no application can be evaluated",
-                    source=str(model.spec.mechanics.path))
+    source = str(model.spec.mechanics.path)
+    if not holds.any():
+        reasons = [why for why, ok in conditions if not ok.any()] or [conditions[0][0]]
+        raise UserError(f"model {model.name!r}: at {at or 'the default parameters'} the mechanics' validity fails for "
+                        f"every coefficient of friction in [0, 2] ({reasons[0]}): no application can be evaluated",
+                        source=source)
+    sliding = holds & (mu > 0)  # without friction (mu = 0) a friction term vanishes and cannot overflow
+    where = np.flatnonzero(sliding)
+    problems = np.full(mu.size, "", dtype=object)
+    problems[where] = system.problems(P[system.mech_rows][:, where], mu[where])
+    per_point = (sliding & (problems == "")).reshape(len(points), -1).any(axis=1)
+    broken = np.flatnonzero(~per_point & sliding.reshape(len(points), -1).any(axis=1))
+    if broken.size:
+        first = int(broken[0]) * _TRIED_COEFFICIENTS.size
+        why = problems[first + int(np.flatnonzero(problems[first:first + _TRIED_COEFFICIENTS.size] != "")[0])]
+        point = ", ".join(f"{k}={points[int(broken[0])][k]:g}" for k in sorted(step.ranges))
+        raise UserError(f"model {model.name!r}: at {at or 'the default parameters'}"
+                        f"{f' (the range point {point})' if step.ranges else ''}, for every coefficient of friction "
+                        f"in (0, 2]: {why}", source=source)
 
 
 def stratified(n: int, lo: float, hi: float, rng: np.random.Generator) -> np.ndarray:
@@ -244,6 +262,7 @@ class FEStability:
             return np.empty(0)
         started = time.perf_counter()
         full = self._params(params, applications)
+        self._applications = applications
         P = self.full.parameter_array(full)
         op = self.model.system.operating_point(P)
         self.log(f"{self.model.name}: {n} sets ({self.options.solver} solver)")
@@ -272,6 +291,9 @@ class FEStability:
                                                        applications[nominal])
         self.report["sets"] = int(n)
         self.report["seconds"] = {"evaluation": time.perf_counter() - started}
+        sensitivity = self.sensitivity(full, values, nominal, op)
+        if sensitivity:
+            self.report["sensitivity"] = sensitivity
         if self.options.map_points and self.reduced is not None:
             self._stability_map(P, op)
         return values
@@ -406,6 +428,77 @@ class FEStability:
                          "farthest from every snapshot",
         }
 
+    # ------------------------------------------------------------------ sensitivity
+
+    def sensitivity_values(self) -> dict[str, tuple[float, ...]]:
+        """Assumed parameters and their alternative values (options, else the mechanics file's)."""
+        chosen = self.options.sensitivity
+        if chosen is None:
+            chosen = self.model.spec.mechanics.sensitivity
+        names = operating_names(self.model)
+        out = {}
+        for name, values in chosen.items():
+            if name not in names:
+                raise UserError(f"sensitivity {name!r}: not a mechanics parameter of {self.model.name!r} "
+                                f"(they have: {', '.join(names)})")
+            out[name] = tuple(float(v) for v in values)
+        return out
+
+    def sensitivity(self, full: dict, values: np.ndarray, nominal: np.ndarray, op) -> list[dict]:
+        """P(stable) of the nominal sets (each application's fitted law) with one assumed
+        parameter at each alternative value, the others as in the study; one entry per
+        value, the study's own value first. Evaluated like the study (reduced or full
+        solves); with the reduced model, a full solve at the re-evaluated set nearest the
+        stability boundary measures its error there (the basis was built at the study's
+        value: another value of a parameter the coefficient enters moves the modes)."""
+        chosen = self.sensitivity_values()
+        rows = np.flatnonzero(nominal)
+        if not chosen or not rows.size or (self.options.solver == "reduced" and self.reduced is None):
+            return []
+        started = time.perf_counter()
+        out = []
+        for name, alternatives in chosen.items():
+            base = full[name][rows] if name in full else np.full(rows.size, float(self.model.parameters[name]))
+            here = values[rows]
+            ok = np.isfinite(here)
+            entry = {"parameter": name, "value": _single(base), "study": True,
+                     "p_stable": float(np.mean(here[ok] < 0)) if ok.any() else float("nan"),
+                     "applications": int(ok.sum()), "unstable": int(np.sum(here[ok] > 0))}
+            out.append(entry)
+            for value in alternatives:
+                params = {k: np.asarray(v)[rows] for k, v in full.items()}
+                params[name] = np.full(rows.size, value)
+                lam = self._evaluate(params)
+                top = max_real_of(lam)
+                if self.failed:
+                    top[np.isin(self._applications[rows].astype(np.int64), list(self.failed))] = np.nan
+                ok = np.isfinite(top)
+                record = {"parameter": name, "value": value, "study": False,
+                          "p_stable": float(np.mean(top[ok] < 0)) if ok.any() else float("nan"),
+                          "applications": int(ok.sum()), "unstable": int(np.sum(top[ok] > 0)),
+                          "invalid": int(np.sum(~ok))}
+                if self.options.solver == "reduced" and ok.any() and self.options.checks:
+                    record["check"] = self._sensitivity_check(params, top, ok)
+                out.append(record)
+        self.report.setdefault("seconds", {})["sensitivity"] = time.perf_counter() - started
+        return out
+
+    def _evaluate(self, params: dict) -> list[np.ndarray]:
+        if self.options.solver == "full":
+            return self.full.eigenvalues(params, self.region, executor=self.executor)
+        return self.reduced.eigenvalues(params, self.region)
+
+    def _sensitivity_check(self, params: dict, top: np.ndarray, ok: np.ndarray) -> dict:
+        """One full solve at the set whose reduced max Re is nearest 0."""
+        j = int(np.flatnonzero(ok)[np.argmin(np.abs(top[ok]))])
+        point = {k: np.asarray(v)[j:j + 1] for k, v in params.items()}
+        exact = self.full.max_real(point, self.region)[0]
+        return {"max_real_full": float(exact), "max_real_reduced": float(top[j]),
+                "stable_full": bool(exact < 0), "stable_reduced": bool(top[j] < 0),
+                "verdicts_agree": bool((exact < 0) == (top[j] < 0)),
+                "operating_coefficient": float(self.model.system.operating_point(
+                    self.full.parameter_array(point)).mu[0])}
+
     # ------------------------------------------------------------------ map
 
     def _stability_map(self, P: np.ndarray, op) -> None:
@@ -489,6 +582,12 @@ def _farthest_from(P, candidates, snapshot_P, snapshot_mu, names, ranges, mu0) -
     here, there = coordinates(P[:, candidates], mu0[candidates]), coordinates(snapshot_P, snapshot_mu)
     distance = np.nanmin(np.linalg.norm(here[:, None, :] - there[None, :, :], axis=2), axis=1)
     return int(candidates[int(np.argmax(distance))])
+
+
+def _single(values: np.ndarray):
+    """One value when every entry is the same, else [min, max]."""
+    values = np.asarray(values, dtype=float)
+    return float(values[0]) if np.all(values == values[0]) else [float(values.min()), float(values.max())]
 
 
 def _plain(point: dict) -> dict:

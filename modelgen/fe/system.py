@@ -44,6 +44,10 @@ from .spec import law_is_coupled
 
 FIXED_POINT_ITERATIONS = 60
 FIXED_POINT_TOLERANCE = 1e-14
+#: largest magnitude an assembled entry (bound: sum of |coefficient| * max|matrix| over the
+#: terms) may reach: beyond it the squared norms of the backward error and the shifted
+#: matrices ``sigma**2 M`` of the CEA overflow (float64 squares overflow near 1.3e154)
+ENTRY_LIMIT = 1e150
 
 
 class AffineSum:
@@ -106,11 +110,14 @@ class MatrixSystem:
         self.input_rows = np.array([list(mech.contact).index(q) for q in spec.law.inputs], dtype=int)
 
         trees, self.blocks = [], {}
+        #: per affine term (in coefficient order): (where, matrix name), for the messages
+        self.term_names: list[tuple[str, str]] = []
         for key in ("M", "D", "K"):
             terms = mech.assembly[key].terms
             self.blocks[key] = (AffineSum([self.matrices[m] for m in terms], (self.n, self.n)),
                                 slice(len(trees), len(trees) + len(terms)))
             trees += list(terms.values())
+            self.term_names += [(f"assembly.{key}", m) for m in terms]
         self.vectors = {}
         if self.coupled:
             for q in spec.law.inputs:
@@ -120,11 +127,15 @@ class MatrixSystem:
                     self.vectors[(q, part)] = (_vectors(mech, terms, self.matrices, self.n, f"contact.{q}.{part}"),
                                                slice(len(trees), len(trees) + len(terms)))
                     trees += list(terms.values())
+                    self.term_names += [(f"contact.{q}.{part}", m) for m in terms]
             terms = mech.force.terms
             self.vectors["force"] = (_vectors(mech, terms, self.matrices, self.n, "friction.force"),
                                      slice(len(trees), len(trees) + len(terms)))
             trees += list(terms.values())
+            self.term_names += [("friction.force", m) for m in terms]
         self._coefficients = self.scalars.compile(trees) if trees else None
+        self._terms = _TermChecks(self, trees)
+        self._terms.check_connected()
         self.n_states = self.law.n_states
         self.size = self.n + (self.n_states + 1 if self.coupled else 0)
 
@@ -151,6 +162,13 @@ class MatrixSystem:
             for why, holds in self.law.validity(q, contact[self.input_rows], law_point.states):
                 reason[(reason == "") & ~holds] = why
         reason[(reason == "") & ~np.isfinite(mu)] = "operating point: the friction coefficient is not finite"
+        for name, row in zip(self.scalars.contact_names, contact):
+            bad = (reason == "") & ~np.isfinite(row)
+            reason[bad] = [f"operating point: contact value {name!r} is {_value(v)} at {self._terms.at(pm, mu, j)}"
+                           for v, j in zip(row[bad], np.flatnonzero(bad))]
+        checked = np.flatnonzero(reason == "")
+        if checked.size:
+            reason[checked] = self._terms.problems(pm[:, checked], mu[checked])
         return OperatingPoint(mu, contact, law_point, reason == "", reason.astype(str))
 
     def _fixed_point(self, pm: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -184,10 +202,19 @@ class MatrixSystem:
 
     def coefficients(self, P: np.ndarray, op: OperatingPoint) -> np.ndarray:
         """Coefficients of every affine term (n_terms, N) at the operating point."""
+        return self.coefficients_of(P[self.mech_rows], op.mu)
+
+    def coefficients_of(self, pm: np.ndarray, mu: np.ndarray) -> np.ndarray:
+        """Coefficients (n_terms, N) at mechanics parameters ``pm`` (n_mech, N) and coefficient ``mu`` (N,)."""
         if self._coefficients is None:
-            return np.zeros((0, P.shape[1]))
+            return np.zeros((0, np.asarray(mu).reshape(-1).shape[0]))
         with np.errstate(all="ignore"):
-            return self._coefficients(P[self.mech_rows], op.mu)
+            return self._coefficients(pm, mu)
+
+    def problems(self, pm: np.ndarray, mu: np.ndarray) -> list[str]:
+        """Per set: "" or why its QEP cannot be solved though the validity holds (a NaN or
+        infinite coefficient, an overflowing term, an unconnected DOF), one line each."""
+        return self._terms.problems(pm, mu)
 
     def structural(self, coefficients: np.ndarray, i: int) -> tuple:
         """Sparse ``(M, D, K)`` of the structure (n x n) for set ``i``."""
@@ -253,6 +280,120 @@ def border(M, D, K, N, S, g, A, B, c_s, c_u):
     K_a = build(K, [pieces(-g[:, None], 0, mu), pieces(-B @ N, n, 0), pieces(-A, n, n),
                     pieces(-(c_u @ N)[None, :], mu, 0), pieces(-c_s[None, :], mu, n), ([mu], [mu], [1.0])])
     return M_a, D_a, K_a
+
+
+class _TermChecks:
+    """What the affine terms say about a parameter set before any solve: a coefficient
+    that is NaN or infinite, an assembled entry beyond :data:`ENTRY_LIMIT` (overflow), and
+    a degree of freedom that no term with a nonzero coefficient touches (an unconnected
+    DOF: a zero row or column in M, D and K together makes ``P(sigma)`` singular for
+    every shift)."""
+
+    def __init__(self, system: MatrixSystem, trees: list):
+        self.system = system
+        mech = system.spec.mechanics
+        self.source = str(mech.path)
+        scalars = system.scalars
+        self.texts = [expressions_text(scalars.sympy(tree)) for tree in trees]
+        symbols = [scalars.sympy(tree).free_symbols for tree in trees]
+        self.uses = [[name for name, sym in zip(scalars.parameter_names, scalars.symbols) if sym in used]
+                     + ([mech.coefficient] if scalars.mu in used else []) for used in symbols]
+        self.coefficient = mech.coefficient
+        self.scale = np.array([abs(system.matrices[m]).max() if system.matrices[m].nnz else 0.0
+                               for _, m in system.term_names])
+        self.structural = np.array([where.startswith("assembly.") for where, _ in system.term_names])
+        n = system.n
+        rows, cols = [], []
+        for (where, m) in system.term_names:
+            A = system.matrices[m]
+            if where.startswith("assembly."):
+                rows.append(np.diff(A.tocsr().indptr) > 0)
+                cols.append(np.diff(A.tocsc().indptr) > 0)
+            else:  # vectors: the force column couples rows, the contact rows couple columns
+                support = np.asarray(abs(A).sum(axis=0 if A.shape[0] == 1 else 1)).reshape(-1) > 0
+                rows.append(support if where == "friction.force" else np.zeros(n, dtype=bool))
+                cols.append(support if where != "friction.force" else np.zeros(n, dtype=bool))
+        self.rows = np.array(rows).reshape(len(rows), n)
+        self.cols = np.array(cols).reshape(len(cols), n)
+
+    def at(self, pm: np.ndarray, mu: np.ndarray, j: int, names=None) -> str:
+        """``"Omega=1e+200, mu=0.4"``: the parameters (all, or ``names``) of set ``j``."""
+        pnames = self.system.scalars.parameter_names
+        values = {**dict(zip(pnames, pm[:, j])), self.coefficient: mu[j]}
+        shown = names if names else list(pnames) + [self.coefficient]
+        return ", ".join(f"{k}={values[k]:.6g}" for k in shown) or "the parameters"
+
+    def check_connected(self) -> None:
+        """Refuse at load a DOF that no assembly term touches (whatever the coefficients)."""
+        dof = self.unconnected(np.ones(len(self.scale), dtype=bool))
+        if dof is not None:
+            raise ModelFileError(f"key 'assembly': {dof} in every matrix of M, D and K: the dynamic stiffness "
+                                 "P(sigma) = sigma^2 M + sigma D + K is singular for every sigma (remove the DOF "
+                                 "or connect it)", source=self.source)
+
+    def unconnected(self, active: np.ndarray) -> str | None:
+        """Which DOF is unconnected by the terms ``active`` (bool per term), or None."""
+        rows = np.logical_or.reduce(self.rows[active], axis=0) if active.any() else np.zeros(self.system.n, bool)
+        cols = np.logical_or.reduce(self.cols[active], axis=0) if active.any() else np.zeros(self.system.n, bool)
+        dead = np.flatnonzero(~rows | ~cols)
+        if not dead.size:
+            return None
+        i = int(dead[0])
+        what = "row and column" if not rows[i] and not cols[i] else ("row" if not rows[i] else "column")
+        more = f" ({dead.size} such DOFs; the first)" if dead.size > 1 else ""
+        return f"DOF {i + 1}{more} (1-based index) is unconnected: its {what} is zero"
+
+    def problems(self, pm: np.ndarray, mu: np.ndarray) -> list[str]:
+        """Per set (columns of ``pm``, ``mu``): "" or the reason it cannot be solved."""
+        coefficients = self.system.coefficients_of(pm, mu)
+        out = [""] * pm.shape[1]
+        if coefficients.shape[0] == 0:
+            return out
+        finite = np.isfinite(coefficients)
+        with np.errstate(all="ignore"):
+            reach = np.abs(coefficients) * self.scale[:, None]
+        for j in np.flatnonzero(~finite.all(axis=0)):
+            k = int(np.flatnonzero(~finite[:, j])[0])
+            where, matrix = self.system.term_names[k]
+            out[j] = (f"{where}: the coefficient of {matrix!r} ({self.texts[k]}) is {_value(coefficients[k, j])} at "
+                      f"{self.at(pm, mu, j, self.uses[k])}")
+        for key in ("M", "D", "K"):
+            terms = np.array([where == f"assembly.{key}" for where, _ in self.system.term_names])
+            if not terms.any():
+                continue
+            with np.errstate(all="ignore"):
+                bound = reach[terms].sum(axis=0)
+            for j in np.flatnonzero(finite.all(axis=0) & ~(bound <= ENTRY_LIMIT)):
+                if out[j]:
+                    continue
+                k = int(np.flatnonzero(terms)[np.argmax(reach[terms, j])])
+                where, matrix = self.system.term_names[k]
+                out[j] = (f"{where}: overflow: the term {self.texts[k]}*{matrix} reaches "
+                          f"{reach[k, j]:.3g} (coefficient {coefficients[k, j]:.3g} x max|{matrix}| "
+                          f"{self.scale[k]:.3g}) at {self.at(pm, mu, j, self.uses[k])}, beyond {ENTRY_LIMIT:g} "
+                          "(the eigenvalue analysis would overflow)")
+        patterns = {}
+        for j in range(pm.shape[1]):
+            if out[j]:
+                continue
+            active = coefficients[:, j] != 0
+            key = active.tobytes()
+            if key not in patterns:
+                patterns[key] = self.unconnected(active)
+            if patterns[key]:
+                out[j] = f"{patterns[key]} in M, D and K at {self.at(pm, mu, j)} (P(sigma) is singular)"
+        return out
+
+
+def expressions_text(expr) -> str:
+    """A coefficient as text for messages (sympy's plain printer)."""
+    import sympy
+
+    return sympy.sstr(expr)
+
+
+def _value(v: float) -> str:
+    return "NaN" if np.isnan(v) else ("+inf" if v > 0 else "-inf") if np.isinf(v) else f"{v:.6g}"
 
 
 # --------------------------------------------------------------------------- reading
