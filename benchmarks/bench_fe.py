@@ -24,9 +24,10 @@ the end; times are medians of --repeat runs where timed):
    checked in the same run as the baseline;
 4. P(stable) of M0 for the default friction procedure (``modelgen run`` with the Coulomb
    law on the built-in synthetic procedure, 461 applications; Omega fixed at its default
-   4 pi): the coefficient mu scales the friction matrices KR and DR by mu/mu_ref with
-   mu_ref = 0.4, the coefficient the matrices are ASSUMED to be built with (the source
-   does not state it). PASS when the study's reduced model agrees with the held-back full
+   4 pi): the coefficient mu scales the whole friction term (KR and the friction damping
+   DR*Omega_ref/Omega) by mu/mu_ref with mu_ref = 0.4, the coefficient the matrices are
+   ASSUMED to be built with (the source does not state it); the M0 file's sensitivity
+   re-evaluates P(stable) at mu_ref = 0.3 and 0.5. PASS when the study's reduced model agrees with the held-back full
    solves on every verdict.
 
 Published for comparison (Graebner et al., ZAMM 2016, Table 2; MATLAB, 4-core i7): full
@@ -214,7 +215,13 @@ def default_study(path, ranges: dict | None = None) -> dict:
     print("  unstable modes (most applications first): " + "; ".join(
         f"{m['frequency_hz']['median']:.0f} Hz in {m['applications']} (growth median {m['growth_rate']['median']:.3g}"
         " 1/s)" for m in modes))
-    return {"p": p, "check": check, "time": t}
+    for entry in fe.get("sensitivity", []):
+        c = entry.get("check")
+        print(f"  sensitivity {entry['parameter']} = {entry['value']}{' (the study)' if entry['study'] else ''}: "
+              f"P(stable) nominal {entry['p_stable']:.4f}, {entry['unstable']} of {entry['applications']} unstable"
+              + (f"; check at mu0 = {c['operating_coefficient']:.4f}: max Re full/reduced {c['max_real_full']:.5f} / "
+                 f"{c['max_real_reduced']:.5f}" if c else ""))
+    return {"p": p, "check": check, "time": t, "sensitivity": fe.get("sensitivity", [])}
 
 
 def main():
