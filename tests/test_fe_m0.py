@@ -68,8 +68,9 @@ def test_m0_assembly_equals_an_independent_one_at_mu_03_and_06(model):
 
 def test_m0_eigenvalues_at_mu_06_agree_with_an_independent_solve(model):
     """modelgen's region eigenvalues at (4 pi, 0.6) are eigenvalues of the independent
-    assembly: inverse iteration with that assembly's own LU converges to each, and its
-    residual is at round-off."""
+    assembly: inverse iteration (right and left) with that assembly's own LU converges to
+    each of the three with the largest real part. (The whole band against an independent
+    shift-invert Arnoldi, at mu = 0.3 and 0.6: benchmarks/m0_independent.py.)"""
     import scipy.sparse.linalg as sla
 
     omega = 4 * np.pi
@@ -82,11 +83,12 @@ def test_m0_eigenvalues_at_mu_06_agree_with_an_independent_solve(model):
         P = (shift ** 2 * M + shift * D + K).tocsc().astype(complex)
         lu = sla.splu(P)
         x = rng.standard_normal(M.shape[0]) + 0j
+        y = rng.standard_normal(M.shape[0]) + 0j
         for _ in range(3):
-            x = lu.solve(x)
-            x /= np.linalg.norm(x)
-        # Rayleigh-quotient-like refinement: the QEP root nearest the shift along x
-        a, b, c = x.conj() @ (M @ x), x.conj() @ (D @ x), x.conj() @ (K @ x)
+            x, y = lu.solve(x), lu.solve(y, trans="H")
+            x, y = x / np.linalg.norm(x), y / np.linalg.norm(y)
+        # two-sided Rayleigh quotient: the root of y^H P(lam) x nearest the shift
+        a, b, c = y.conj() @ (M @ x), y.conj() @ (D @ x), y.conj() @ (K @ x)
         roots = np.roots([a, b, c])
         refined = roots[np.argmin(np.abs(roots - value))]
         assert abs(refined - value) <= 1e-8 * abs(value)

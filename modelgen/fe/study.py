@@ -7,8 +7,10 @@ set and keeps what the report needs. What enters a set:
 * the **friction law** at that application and grid point: its parameters (aleatory from
   application to application, epistemic along the band); the law's coefficient enters the
   structure where the mechanics file's assembly uses it (for M0: ``mu/mu_ref`` scales the
-  friction matrices KR and DR; the file's ``[analysis] assumptions`` say what that
-  assumes, and the report shows them beside the numbers);
+  whole friction term, KR and the friction damping DR*Omega_ref/Omega; the file's
+  ``[analysis] assumptions`` say what that assumes, and the report shows them beside the
+  numbers; ``[analysis] sensitivity`` re-evaluates P(stable) at other values of an assumed
+  parameter such as ``mu_ref``);
 * the **operating parameters** of the mechanics: each one either fixed (its default, the
   composed file's ``[defaults]``, or ``modelgen run --set NAME=VALUE``) or an **aleatory
   range** (``[analysis] ranges`` in the mechanics file, or ``--range NAME=LO:HI``): every
