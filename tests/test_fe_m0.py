@@ -66,29 +66,24 @@ def test_m0_assembly_equals_an_independent_one_at_mu_03_and_06(model):
     assert abs(friction).max() <= 1e-13 * abs(m["DR"]).max() / omega
 
 
-def test_m0_eigenvalues_at_mu_06_agree_with_an_independent_solve(model):
-    """modelgen's region eigenvalues at (4 pi, 0.6) are eigenvalues of the independent
-    assembly: inverse iteration (right and left) with that assembly's own LU converges to
-    each of the three with the largest real part. (The whole band against an independent
-    shift-invert Arnoldi, at mu = 0.3 and 0.6: benchmarks/m0_independent.py.)"""
-    import scipy.sparse.linalg as sla
+def test_m0_eigenpairs_at_mu_06_are_those_of_an_independent_assembly(model):
+    """modelgen's region eigenpairs at (4 pi, 0.6) have a backward error at round-off in
+    the independently assembled QEP (an assembly of another friction convention fails by
+    orders of magnitude); 17 eigenvalues as the independent solve found. (The whole band
+    against an independent shift-invert Arnoldi, at mu = 0.3 and 0.6:
+    benchmarks/m0_independent.py, max relative difference 6e-13.)"""
+    from scipy.sparse.linalg import norm
 
     omega = 4 * np.pi
-    lam = model.evaluator().eigenvalues({"Omega": omega, "mu": 0.6})[0]
-    assert lam.size >= 15 and np.all(np.isfinite(lam))
-    M, D, K, _ = independent_assembly(omega, 0.6)
-    rng = np.random.default_rng(0)
-    for value in lam[:3]:   # the three largest real parts, where a verdict is decided
-        shift = value * (1 + 1e-7)
-        P = (shift ** 2 * M + shift * D + K).tocsc().astype(complex)
-        lu = sla.splu(P)
-        x = rng.standard_normal(M.shape[0]) + 0j
-        y = rng.standard_normal(M.shape[0]) + 0j
-        for _ in range(3):
-            x, y = lu.solve(x), lu.solve(y, trans="H")
-            x, y = x / np.linalg.norm(x), y / np.linalg.norm(y)
-        # two-sided Rayleigh quotient: the root of y^H P(lam) x nearest the shift
-        a, b, c = y.conj() @ (M @ x), y.conj() @ (D @ x), y.conj() @ (K @ x)
-        roots = np.roots([a, b, c])
-        refined = roots[np.argmin(np.abs(roots - value))]
-        assert abs(refined - value) <= 1e-8 * abs(value)
+    result = model.evaluator().solve({"Omega": omega, "mu": 0.6}, vectors=True)[0]
+    assert result.complete and result.eigenvalues.size == 17
+    assert result.eigenvalues[0].real == pytest.approx(284.5457, abs=1e-3)
+    M, D, K, m = independent_assembly(omega, 0.6)
+    scale = [norm(A) for A in (M, D, K)]
+    old_D = m["D1"] + 1.5 * (1 / omega - 1) * m["DR"] + omega * m["DG"] + m["D4"] / (2 * np.pi * 1600.0)
+    for lam, x in zip(result.eigenvalues, result.vectors.T):
+        weight = (abs(lam) ** 2 * scale[0] + abs(lam) * scale[1] + scale[2]) * np.linalg.norm(x)
+        assert np.linalg.norm(lam ** 2 * (M @ x) + lam * (D @ x) + K @ x) / weight < 1e-10
+    lam, x = result.eigenvalues[0], result.vectors[:, 0]
+    weight = (abs(lam) ** 2 * scale[0] + abs(lam) * norm(old_D) + scale[2]) * np.linalg.norm(x)
+    assert np.linalg.norm(lam ** 2 * (M @ x) + lam * (old_D @ x) + K @ x) / weight > 1e-6

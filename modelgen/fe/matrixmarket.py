@@ -159,8 +159,9 @@ def _coordinate(name, body, rows, cols, symmetry, number, n_values, fail):
         if symmetry != "general" and (j > i or (symmetry == "skew-symmetric" and i == j)):
             kept = "strictly below" if symmetry == "skew-symmetric" else "on or below"
             raise fail(f"{name!r} line {lineno}: entry ({i}, {j}) lies {'on' if i == j else 'above'} the diagonal of "
-                       f"a file declared {symmetry}, which stores only the triangle {kept} the diagonal (both "
-                       "triangles stored? declare it general)")
+                       f"a file declared {symmetry}, which stores only the triangle {kept} the diagonal (a file "
+                       "holding both triangles: declare it general; one holding the upper triangle: write the "
+                       "lower one)")
         row[k], col[k] = i - 1, j - 1
         data[k] = _values(name, lineno, tokens[2:], number, fail)
     if symmetry != "general":
