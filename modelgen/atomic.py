@@ -108,8 +108,10 @@ class StagedFolder:
 
     An interrupted run leaves the folder either as it was or complete. Everything that
     could stop the replacement is checked when the object is made, before any work: the
-    target is not ``/``, is a folder if it exists, holds only files ``replaceable``
-    accepts, and its parent takes a new folder (the staging folder is created there).
+    target is not ``/``, is a folder if it exists, is empty or an unchanged earlier output
+    of the same ``command`` (its provenance marker, :mod:`modelgen.provenance`), holds none
+    of ``inputs`` ((option, path) pairs), and its parent takes a new folder (the staging folder
+    is created there). :meth:`commit` writes the marker, listing every file staged.
     Staging folders of runs that died (same host, process gone) are removed first; if a
     dead run had already moved the old folder aside, that folder is put back.
 
@@ -117,9 +119,9 @@ class StagedFolder:
     removed when it raises (a ``SIGKILL`` leaves it for the next run to clean).
     """
 
-    def __init__(self, target: str | os.PathLike, replaceable=None, option: str = "--out"):
-        self.option = option
-        text = os.fspath(target)
+    def __init__(self, target: str | os.PathLike, command: str, option: str = "--out", inputs=()):
+        self.option, self.command = option, command
+        text = self.text = os.fspath(target)
         if not text.strip():
             raise UserError(f"{option}: empty folder name")
         self.target = Path(text).expanduser().resolve()
@@ -128,7 +130,10 @@ class StagedFolder:
         self.parent = self.target.parent
         self._check_parent(text)
         recover_stale(self.target)
-        self._check_target(text, replaceable)
+        self._check_target(text)
+        from .provenance import check_inputs_outside
+
+        check_inputs_outside(self.target, inputs, option, text)
         tag = f".{self.target.name}.staging-{_host()}-{os.getpid()}-"
         try:
             self.path = Path(tempfile.mkdtemp(prefix=tag, dir=self.parent))
@@ -144,20 +149,15 @@ class StagedFolder:
         if not self.parent.is_dir():
             raise UserError(f"{self.option}: {str(self.parent)!r} is not a folder")
 
-    def _check_target(self, text: str, replaceable) -> None:
+    def _check_target(self, text: str) -> None:
+        from .provenance import check_replaceable
+
         target = self.target
         if not target.exists() and not target.is_symlink():
             return
         if not target.is_dir():
             raise UserError(f"{self.option}: {text!r} exists and is not a folder")
-        try:
-            entries = sorted(target.iterdir())
-        except OSError as exc:
-            raise UserError(f"{self.option}: cannot read the existing folder {text!r} ({exc.strerror})") from None
-        foreign = [entry.name for entry in entries if replaceable is not None and not replaceable(entry)]
-        if foreign:
-            raise UserError(f"{self.option}: {text!r} holds {foreign[0]!r}, which modelgen did not write; the folder "
-                            "is replaced as a whole, so give a new or empty folder, or one of an earlier run")
+        check_replaceable(target, self.command, self.option, text)
         if not os.access(target, os.W_OK | os.X_OK):
             raise UserError(f"{self.option}: the files of {text!r} cannot be replaced (permission denied)")
         owner = os.geteuid() if hasattr(os, "geteuid") else 0
@@ -167,7 +167,19 @@ class StagedFolder:
                             "replaced")
 
     def commit(self) -> Path:
-        """Put the staged folder in place of the target (one rename or an atomic exchange)."""
+        """Write the provenance marker, then put the staged folder in place of the target (one
+        rename or an atomic exchange)."""
+        from .provenance import check_replaceable, write_marker
+
+        write_marker(self.path, self.command)
+        if self.target.is_dir() and not self.target.is_symlink():
+            try:  # a file saved into the folder while the command ran is not lost either
+                check_replaceable(self.target, self.command, self.option, self.text)
+            except UserError as exc:
+                kept = _free_name(self.target)
+                os.rename(self.path, kept)
+                raise UserError(f"{exc} (it changed while modelgen ran; the new results are in {str(kept)!r})") \
+                    from None
         _replace_folder(self.path, self.target)
         return self.target
 
@@ -182,6 +194,15 @@ class StagedFolder:
             self.commit()
         else:
             self.discard()
+
+
+def _free_name(target: Path) -> Path:
+    """``<target>-new``, ``<target>-new-2``, ... : the first name beside ``target`` not taken."""
+    for i in range(1, 10_000):
+        candidate = target.with_name(f"{target.name}-new" + (f"-{i}" if i > 1 else ""))
+        if not candidate.exists() and not candidate.is_symlink():
+            return candidate
+    raise UserError(f"no free name beside {str(target)!r}")
 
 
 def _host() -> str:

@@ -404,7 +404,8 @@ synth.synthesize(sys.argv[1], 3, duration=5.0, artefacts="realistic")
 
 @pytest.mark.parametrize("how", ["SIGTERM", "Ctrl-C"])
 def test_interrupted_synth_leaves_the_folder_as_it_was(tmp_path, monkeypatch, how):
-    (tmp_path / "p.parquet").write_bytes(b"old")            # an earlier result stays as it was
+    synthesize(tmp_path / "p.parquet", 3, duration=5.0, artefacts="realistic", seed=1)  # an earlier result
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}          # stays as it was
     write = synth._Writers.write
 
     def interrupted(self, *args):
@@ -418,8 +419,7 @@ def test_interrupted_synth_leaves_the_folder_as_it_was(tmp_path, monkeypatch, ho
         synthesize(tmp_path / "p.parquet", 3, duration=5.0, artefacts="realistic")
     if how == "SIGTERM":
         assert err.value.code == 143
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["p.parquet"]
-    assert (tmp_path / "p.parquet").read_bytes() == b"old"
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL or callable(signal.getsignal(signal.SIGTERM))
 
 

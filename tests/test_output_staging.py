@@ -16,7 +16,7 @@ import pytest
 
 from modelgen.atomic import StagedFolder, recover_stale
 from modelgen.errors import UserError
-from modelgen.report.write import is_output_file
+from modelgen.provenance import MARKER, marker_text
 
 PREVIOUS = {"summary.json": '{"previous": true}\n', "applications.csv": "model,application\n",
             "cdf_old_model.png": "png of a model no longer studied"}
@@ -26,6 +26,7 @@ def previous_run(folder: Path) -> dict:
     folder.mkdir(parents=True, exist_ok=True)
     for name, text in PREVIOUS.items():
         (folder / name).write_text(text)
+    (folder / MARKER).write_text(marker_text(folder, "run"))
     return snapshot(folder)
 
 
@@ -46,17 +47,18 @@ def _dead_pid() -> int:
 def test_commit_replaces_the_folder_as_a_whole(tmp_path):
     out = tmp_path / "study"
     previous_run(out)
-    with StagedFolder(out, replaceable=is_output_file) as staging:
+    with StagedFolder(out, "run") as staging:
         (staging.path / "summary.json").write_text("new")
-        assert snapshot(out) == {k: v.encode() for k, v in PREVIOUS.items()}  # untouched until the end
-    assert snapshot(out) == {"summary.json": b"new"}  # the stale figure went with the old folder
+        assert {k: v for k, v in snapshot(out).items() if k != MARKER} == {k: v.encode() for k, v in PREVIOUS.items()}
+    assert set(snapshot(out)) == {"summary.json", MARKER}  # the stale figure went with the old folder
+    assert (out / "summary.json").read_text() == "new"
     assert staging_left(tmp_path) == []
 
 
 def test_a_failure_leaves_the_folder_as_it_was(tmp_path):
     out = tmp_path / "study"
     before = previous_run(out)
-    with pytest.raises(RuntimeError), StagedFolder(out, replaceable=is_output_file) as staging:
+    with pytest.raises(RuntimeError), StagedFolder(out, "run") as staging:
         (staging.path / "summary.json").write_text("half")
         raise RuntimeError("the study failed")
     assert snapshot(out) == before and staging_left(tmp_path) == []
@@ -85,7 +87,7 @@ def test_a_folder_with_foreign_files_is_refused(tmp_path):
     out.mkdir()
     (out / "thesis.tex").write_text("years of work")
     with pytest.raises(UserError, match="holds 'thesis.tex', which modelgen did not write"):
-        StagedFolder(out, replaceable=is_output_file)
+        StagedFolder(out, "run")
     assert (out / "thesis.tex").read_text() == "years of work" and staging_left(tmp_path) == []
 
 
@@ -126,5 +128,5 @@ def test_a_run_killed_part_way_leaves_the_folder_as_it_was(tmp_path, sig):
         assert left == [] if sig == signal.SIGTERM else len(left) == 1  # SIGTERM cleans up, SIGKILL cannot
     else:  # the machine was fast enough to finish first: then the folder is complete
         assert process.returncode == 0 and "report.html" in snapshot(out)
-    StagedFolder(out, replaceable=is_output_file).discard()  # the next run cleans the dead run's staging
+    StagedFolder(out, "run").discard()  # the next run cleans the dead run's staging
     assert staging_left(tmp_path) == []

@@ -91,7 +91,8 @@ def _application_lines(records: list[dict]) -> list[str]:
 @click.option("--columns", default=None, metavar="NAME=COLUMN,...", help=COLUMNS_HELP)
 @reader_options
 @click.option("--plot", "plot_out", type=click.Path(dir_okay=False), default=None,
-              help="Write an overview PNG: COF, temperature and |F_n v| over sample number.")
+              help="Write an overview PNG: COF, temperature and |F_n v| over sample number (a new file, or "
+                   "a figure modelgen wrote earlier: any other file is never overwritten).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON (with one record per application).")
 @click.option("--per-application", "per_application", is_flag=True,
               help="Also list every application's trimmed, bridged and offset numbers.")
@@ -106,7 +107,7 @@ def info(file, columns, contact, max_gap, force_offset, plot_out, as_json, per_a
     if plot_out:
         from ..data.plot import check_plot_target
 
-        check_plot_target(plot_out)
+        check_plot_target(plot_out, inputs=[file])
     proc = open_procedure(file, columns=parse_column_mapping(columns), options=options)
     if strict:
         proc.require_usable()

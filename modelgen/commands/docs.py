@@ -10,6 +10,14 @@ from pathlib import Path
 import click
 
 
+def docs_targets(models, out_dir=None) -> list[Path]:
+    """The pages ``write_docs`` would write (none without a checkout and ``out_dir``)."""
+    from .. import paths
+
+    out_dir = out_dir if out_dir is not None else paths.docs_models_dir()
+    return [] if out_dir is None else [Path(out_dir) / f"{model.name}.md" for model in models]
+
+
 @click.command("docs")
 @click.argument("models", nargs=-1)
 @click.option("--out", "out", type=click.Path(file_okay=False), default=None,
@@ -24,7 +32,10 @@ def command(models, out, check):
     loaded = [load_model(name) for name in (models or shipped_models())]
     out_dir = Path(out) if out else default_out_dir()
     if not check:
+        from ..provenance import check_generated_targets
+
         opt.writable_folder(out_dir)  # before any derivation
+        check_generated_targets(docs_targets(loaded, out_dir), "--out")
     paths = write_docs(loaded, out_dir, check=check)
     if check:
         if paths:

@@ -17,7 +17,8 @@ TVR_WEIGHT = click.FloatRange(1e-12, 1e6)
 @click.option("--model", "model", default="hoffmann_ostermeyer", show_default=True,
               help="Shipped model name or path to a model .toml; its friction law is fitted.")
 @click.option("--out", "out", type=click.Path(file_okay=False), required=True,
-              help="Output directory; parameters.csv is written there.")
+              help="Output folder (parameters.csv, discovery files), replaced as a whole at the end; it must "
+                   "be new, empty or an unchanged output of an earlier fit, and hold none of the inputs.")
 @click.option("--columns", default=None, metavar="NAME=COLUMN,...",
               help="Map documented column names to the file's, e.g. mu=COF,temperature=T_disc.")
 @click.option("--jobs", type=opt.workers_type(0), default=1, show_default=True,
@@ -59,9 +60,8 @@ def command(data, model, out, columns, jobs, refine, strategy, discover, discove
     """
     import math
 
-    from ..data import default_procedure, open_procedure, parse_column_mapping
+    from ..data import parse_column_mapping
     from ..errors import UserError
-    from ..identify.fit import FitOptions, fit_procedure, parameter_rows, prepare
     from ..model import load_model
 
     options = {"refine": refine, "strategy": strategy}
@@ -77,8 +77,32 @@ def command(data, model, out, columns, jobs, refine, strategy, discover, discove
         from ..identify.discovery import DiscoveryOptions
 
         DiscoveryOptions(degree=discover_degree, **settings)   # bad settings fail before any work
-    out_dir = opt.writable_folder(out)  # before any work
-    model_obj = load_model(model)
+    from ..atomic import StagedFolder
+
+    with StagedFolder(out, "fit", inputs=[("--data", data), ("--model", model)]) as staging:  # before any work
+        out_dir = staging.target
+        model_obj = load_model(model)
+        counts, found, fits, procedure, law = _fit(data, column_map, reading, model_obj, jobs, options, discover,
+                                                   discover_degree, settings, staging.path)
+    target = out_dir / "parameters.csv"
+    if not counts["ok"] and not counts["non-identifiable"]:
+        from ..data.reasons import no_usable
+
+        raise no_usable(len(fits), [f.reason for f in fits], source=str(procedure.path),
+                        prefix=f"{model_obj.name}: ", suffix=f"; per application in {target}")
+    used = sorted({f.strategy for f in fits if f.strategy})
+    click.echo(f"fitted {law.name} to {len(fits)} applications by {', '.join(used) or 'no strategy'} "
+               f"({counts['ok']} ok, {counts['non-identifiable']} non-identifiable, {counts['failed']} failed)"
+               f" -> {target}")
+    if found is not None:
+        _report_discovery(found, out_dir)
+
+
+def _fit(data, column_map, reading, model_obj, jobs, options, discover, discover_degree, settings, folder):
+    """Fit (and discover) over the procedure; the CSV files are written into ``folder``."""
+    from ..data import default_procedure, open_procedure
+    from ..identify.fit import FitOptions, fit_procedure, parameter_rows, prepare
+
     law = model_obj.symbolic.friction_law
     procedure = open_procedure(data if data else default_procedure(), columns=column_map, options=reading)
     procedure.require_usable()
@@ -96,20 +120,14 @@ def command(data, model, out, columns, jobs, refine, strategy, discover, discove
             fits = fit_procedure(procedure, prepared, executor=executor, options=FitOptions(**options))
             if discover:
                 found = _discover(procedure, law, discover_degree, settings, options, executor)
-    target = out_dir / "parameters.csv"
-    _write_csv(target, parameter_rows(fits), ["application", "law", "status", "strategy", "reason"])
-    counts = {s: sum(f.status == s for f in fits) for s in ("ok", "non-identifiable", "failed")}
-    if not counts["ok"] and not counts["non-identifiable"]:
-        from ..data.reasons import no_usable
-
-        raise no_usable(len(fits), [f.reason for f in fits], source=str(procedure.path),
-                        prefix=f"{model_obj.name}: ", suffix=f"; per application in {target}")
-    used = sorted({f.strategy for f in fits if f.strategy})
-    click.echo(f"fitted {law.name} to {len(fits)} applications by {', '.join(used) or 'no strategy'} "
-               f"({counts['ok']} ok, {counts['non-identifiable']} non-identifiable, {counts['failed']} failed)"
-               f" -> {target}")
+    _write_csv(folder / "parameters.csv", parameter_rows(fits), ["application", "law", "status", "strategy", "reason"])
     if found is not None:
-        _report_discovery(found, out_dir)
+        from ..identify.discovery import discovery_rows, structure_rows
+
+        _write_csv(folder / "discovery.csv", discovery_rows(found), ["application", "status"])
+        _write_csv(folder / "discovery_terms.csv", structure_rows(found), ["state", "term"])
+    counts = {s: sum(f.status == s for f in fits) for s in ("ok", "non-identifiable", "failed")}
+    return counts, found, fits, procedure, law
 
 
 def _discover(procedure, law, degree, settings, fit_options, executor):
@@ -123,11 +141,9 @@ def _discover(procedure, law, degree, settings, fit_options, executor):
 
 
 def _report_discovery(found, out_dir) -> None:
-    from ..identify.discovery import discovery_rows, structure_rows
+    from ..identify.discovery import discovery_rows
 
     rows = discovery_rows(found)
-    _write_csv(out_dir / "discovery.csv", rows, ["application", "status"])
-    _write_csv(out_dir / "discovery_terms.csv", structure_rows(found), ["state", "term"])
     own = sum(1 for d in found if d.own_matches_law)
     pooled = {s: found.found(s) for s in found.term_names}
     if pooled and all(t is not None for t in pooled.values()):

@@ -29,14 +29,9 @@ def command(models, check, out, docs_out):
     from ..codegen.evaluators import cache_folder, is_shipped
     from ..model import load_model, shipped_models
 
-    from . import options as opt
 
     names = list(models) or shipped_models()
     loaded = [load_model(name) for name in names]
-    if not check:  # before any derivation
-        for folder_option, value in (("--out", out), ("--docs-out", docs_out)):
-            if value:
-                opt.writable_folder(value, folder_option)
 
     def folder(model) -> Path:
         # only a checkout's generated/ is written; model files and installed copies use the cache.
@@ -47,6 +42,8 @@ def command(models, check, out, docs_out):
             return paths.generated_dir() / model.name
         return cache_folder(model)
 
+    if not check:  # before any derivation
+        _check_targets(loaded, folder, out, docs_out)
     if check:
         stale = [path for model in loaded for path in check_model(model, folder(model))]
         stale += _docs(loaded, out, docs_out, check=True)
@@ -62,6 +59,21 @@ def command(models, check, out, docs_out):
         click.echo(f"wrote {path}")
 
 
+def _check_targets(loaded, folder, out, docs_out) -> None:
+    """Folders writable, no file overwritten that modelgen did not generate (before any derivation)."""
+    from . import options as opt
+    from ..codegen.render import output_names
+    from .docs import docs_targets
+    from ..provenance import check_generated_targets
+
+    for folder_option, value in (("--out", out), ("--docs-out", docs_out)):
+        if value:
+            opt.writable_folder(value, folder_option)
+    check_generated_targets([folder(m) / f for m in loaded for f in output_names(m.name).values()], "--out")
+    if docs_out or not out:
+        check_generated_targets(docs_targets(_docs_models(loaded, docs_out), docs_out), "--docs-out")
+
+
 def _docs(models, out, docs_out, check: bool) -> list:
     """Docs pages of ``models``: stale ones (``check``) or the ones written.
 
@@ -70,10 +82,13 @@ def _docs(models, out, docs_out, check: bool) -> list:
     """
     if out and not docs_out:
         return []
-    from ..codegen.evaluators import is_shipped
     from ..modeldocs import write_docs
 
-    if not docs_out:
-        models = [model for model in models if is_shipped(model)]
+    return list(write_docs(_docs_models(models, docs_out), out_dir=docs_out, check=check) or [])
 
-    return list(write_docs(models, out_dir=docs_out, check=check) or [])
+
+def _docs_models(models, docs_out) -> list:
+    """The models whose docs page is written: all with --docs-out, else the shipped ones."""
+    from ..codegen.evaluators import is_shipped
+
+    return list(models) if docs_out else [model for model in models if is_shipped(model)]

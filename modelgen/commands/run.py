@@ -18,7 +18,8 @@ from .reading import read_options, reader_options
               help="Comma-separated shipped model names or .toml paths.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="modelgen-study", show_default=True,
               help="Output folder (summary.json, applications.csv, figures, report.html), replaced as a whole "
-                   "at the end; it must be new, empty or the output of an earlier run.")
+                   "at the end; it must be new, empty or an unchanged output of an earlier run (its "
+                   ".modelgen-output.json lists the files modelgen wrote), and hold none of the inputs.")
 @click.option("--seed", type=opt.SEED, default=0, show_default=True, help="Seed of bootstrap and Monte Carlo.")
 @click.option("--workers", type=opt.workers_type(), default=None,
               help=f"Run per-application work in N local processes (1..{opt.max_workers()}: the usable CPUs).")
@@ -81,7 +82,7 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, scheduler_
     from ..atomic import StagedFolder, write_text
     from ..data import parse_column_mapping
     from ..report.equations import model_equations
-    from ..report.write import is_output_file, summary_json, write_outputs
+    from ..report.write import summary_json, write_outputs
     from .. import registry
     from ..uq.executor import make_executor
     from ..uq.operating import check_declarations
@@ -107,7 +108,8 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, scheduler_
                            identification_draws=identification_draws, sweeps=sweeps, fe=fe)
     check_matrix_options({name: registry.model(given) for name, given in loaded.items()}, options)
     stages = Stages(quiet=quiet)
-    with StagedFolder(out_dir, replaceable=is_output_file) as staging:
+    inputs = [("--data", data)] + [("--models", given) for given in loaded.values()]
+    with StagedFolder(out_dir, "run", inputs=inputs) as staging:
         with make_executor(workers=workers, scheduler=address, timeout=scheduler_timeout) as executor:
             result = run_study(data, column_map, options, executor, stages)
         with stages.stage("report"):

@@ -33,16 +33,27 @@ def _envelope(values: np.ndarray, width: int):
     return starts, lo, hi, mean
 
 
-def check_plot_target(out) -> None:
-    """Refuse a plot destination that cannot be written, before any work: a folder, a
-    path under a file, a folder without write permission, a special file system. A real
-    probe (a temporary file created and removed beside the target) decides."""
+def check_plot_target(out, inputs=()) -> None:
+    """Refuse a plot destination that cannot be written or must not be, before any work: a
+    folder, a path under a file, a folder without write permission, a special file system
+    (a real probe, a temporary file created and removed beside the target, decides); one of
+    ``inputs`` (the measurement file); an existing file that is not a figure modelgen wrote
+    (:func:`modelgen.provenance.is_modelgen_figure`: never overwrite a user's file)."""
+    from ..provenance import is_modelgen_figure
+
     out = Path(out)
     try:
         if out.is_dir():
             raise UserError("--plot: is a directory (give a .png file name)", source=str(out))
         if out.exists() and not out.is_file():
             raise UserError("--plot: not a regular file", source=str(out))
+        for given in inputs:
+            if out.exists() and Path(given).exists() and os.path.samefile(out, given):
+                raise UserError(f"--plot: is the measurement file {os.fspath(given)!r}; give another file name",
+                                source=str(out))
+        if (out.exists() or out.is_symlink()) and (out.is_symlink() or not is_modelgen_figure(out)):
+            raise UserError("--plot: the file exists and is not a figure modelgen wrote; give a new file name "
+                            "(modelgen never overwrites a file of yours)", source=str(out))
         parent = out.parent
         parent.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(prefix=f".{out.name[:40]}.", suffix=".probe", dir=parent)
@@ -64,6 +75,8 @@ def plot_procedure(procedure, out, bins: int = 4000) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from ..provenance import figure_metadata
 
     out = Path(out)
     total = sum(a.n_samples for a in procedure.index)
@@ -108,7 +121,7 @@ def plot_procedure(procedure, out, bins: int = 4000) -> Path:
     fig.tight_layout()
     try:
         with atomic_path(out) as tmp:
-            fig.savefig(tmp, dpi=110, format="png")
+            fig.savefig(tmp, dpi=110, format="png", metadata=figure_metadata())
     except OSError as exc:
         raise UserError(f"cannot write plot: {exc.strerror or exc}", source=str(out)) from None
     finally:

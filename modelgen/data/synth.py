@@ -512,14 +512,36 @@ def _suffix(path: Path) -> str:
     return suffix
 
 
+def _synthesised_parquet(path: Path) -> bool:
+    """True when ``path`` is a Parquet file this generator wrote (its ``modelgen`` metadata)."""
+    try:
+        import pyarrow.parquet as pq
+
+        meta = pq.read_schema(path).metadata or {}
+        return "modelgen.data.synth" in meta.get(b"modelgen", b"").decode("utf-8", "replace")
+    except Exception:  # noqa: BLE001 - any unreadable file is not ours
+        return False
+
+
 def check_output(path) -> Path:
-    """Refuse an output path that cannot become a regular file, before any work."""
+    """Refuse an output path that cannot become a regular file, before any work; and one
+    that would overwrite a file this generator did not write (an existing measurement file
+    is replaced only when it, or for a CSV file its truth file, carries the generator's
+    metadata; an existing truth file only when it does)."""
     from .. import atomic
 
     path = Path(path)
     atomic.check_target(path)
-    _suffix(path)
-    atomic.check_target(truth_path(path))
+    suffix = _suffix(path)
+    truth = truth_path(path)
+    atomic.check_target(truth)
+    ours_truth = truth.exists() and _synthesised_parquet(truth)
+    if truth.exists() and not ours_truth:
+        raise UserError(f"the ground truth would overwrite {str(truth)!r}, which modelgen did not write; give "
+                        "another --out name", source=str(path))
+    if path.exists() and not (_synthesised_parquet(path) if suffix != ".csv" else ours_truth):
+        raise UserError("exists and was not written by `modelgen data synth`; modelgen never overwrites a "
+                        "file of yours, so give a new file name", source=str(path))
     return path
 
 

@@ -1,13 +1,12 @@
 """Write a study's outputs into a folder: summary.json, applications.csv, PNG figures,
 report.html. Every file is written atomically (temporary file + ``os.replace``); the
 ``run`` command writes them into a staging folder that replaces the output folder as a
-whole (:class:`modelgen.atomic.StagedFolder`), and :func:`is_output_file` says which
-files of an existing folder that replacement may discard."""
+whole (:class:`modelgen.atomic.StagedFolder`, which also writes the folder's provenance
+marker, :mod:`modelgen.provenance`)."""
 
 from __future__ import annotations
 
 import csv
-import fnmatch
 import io
 import json
 import math
@@ -22,19 +21,6 @@ from .html import FigureItem, render
 
 _BASE_COLUMNS = ["model", "application", "status", "strategy", "reason", "mu_mean", "mu_min", "mu_max"]
 _TAIL_COLUMNS = ["max_re_nominal", "max_re_min", "max_re_max", "stable_nominal"]
-#: names of the files a study writes (figures per model carry the model name)
-OUTPUT_PATTERNS = ("summary.json", "applications.csv", "report.html", "mean_cof_histogram.png", "cdf_*.png",
-                   "parameters_*.png", "bias_*.png", "comparison_*.png", "fuzzy_p_stable.png",
-                   "time_scale_*.png", "reference_sensitivity_*.png", "stability_map_*.png", ".*.tmp")
-
-
-def is_output_file(path: Path) -> bool:
-    """True for a file of an earlier study's output folder (see :data:`OUTPUT_PATTERNS`)."""
-    path = Path(path)
-    return path.is_file() and not path.is_symlink() and any(fnmatch.fnmatchcase(path.name, pattern)
-                                                             for pattern in OUTPUT_PATTERNS)
-
-
 def _clean(obj):
     """JSON-safe copy: NaN/inf -> None, numpy scalars -> Python numbers, tuples -> lists,
     anything else (paths, ...) -> its text."""
