@@ -139,7 +139,7 @@ def test_unreachable_scheduler_is_one_line(guarded, capsys, tmp_path):
 FIT = [
     (["--jobs", "1000"], "'--jobs': 1000 is not in the range 0<="),
     (["--jobs", "-1"], "'--jobs'"),
-    (["--alpha-mu", "nan"], "--alpha-mu must be a finite number"),
+    (["--alpha-mu", "nan"], "'--alpha-mu': 'nan' is not a finite number"),
     (["--alpha-mu", "inf"], "'--alpha-mu'"),
     (["--alpha-T", "0"], "'--alpha-T'"),
     (["--model", "nope"], "unknown model 'nope'"),

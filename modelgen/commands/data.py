@@ -8,6 +8,7 @@ import click
 
 from ..data.procfile import MAX_APPLICATIONS
 from ..data.synth import DURATION_RANGE, MAX_TOTAL_SAMPLES, RATE_RANGE
+from .options import FiniteFloat
 from .reading import read_options, reader_options
 
 COLUMNS_HELP = ("Map documented names (time, application, mu, temperature, normal_force, "
@@ -154,18 +155,6 @@ def info(file, columns, contact, max_gap, force_offset, plot_out, as_json, per_a
     if plot_out:
         lines.append(f"plot          {plot_out}")
     click.echo("\n".join(lines))
-
-
-class FiniteFloat(click.FloatRange):
-    """A float in a closed range; nan and inf are refused (click's FloatRange lets nan through)."""
-
-    def convert(self, value, param, ctx):
-        import math
-
-        number = click.FLOAT.convert(value, param, ctx)
-        if not math.isfinite(number):
-            self.fail(f"{value!r} is not a finite number.", param, ctx)
-        return super().convert(number, param, ctx)
 
 
 @command.command("synth")

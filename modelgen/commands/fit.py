@@ -7,8 +7,7 @@ import click
 from . import options as opt
 from .reading import read_options, reader_options
 
-#: TVR weights, s^2 (default 0.003; see modelgen.identify.tvr)
-TVR_WEIGHT = click.FloatRange(1e-12, 1e6)
+TVR_WEIGHT = opt.TVR_WEIGHT
 
 
 @click.command("fit")
@@ -35,7 +34,7 @@ TVR_WEIGHT = click.FloatRange(1e-12, 1e6)
               show_default=True,
               help="Applications the structure is selected from jointly: those whose inputs vary (excited), "
                    "all, or none (each application alone).")
-@click.option("--discover-consistency", type=click.FloatRange(0.0, 1e6), default=3.0, show_default=True,
+@click.option("--discover-consistency", type=opt.CONSISTENCY, default=3.0, show_default=True,
               help="Smallest |mean| / standard deviation across the pooled applications of every coefficient "
                    "of the structure (3: each scatters by less than a third of its mean).")
 @click.option("--alpha-mu", type=TVR_WEIGHT, default=None, help="TVR weight for the COF, s^2 (1e-12..1e6).")
@@ -58,17 +57,12 @@ def command(data, model, out, columns, jobs, refine, strategy, discover, discove
     values and the application's own selection, OUT/discovery_terms.csv the bootstrap
     inclusion and consistency per term.
     """
-    import math
-
     from ..data import parse_column_mapping
-    from ..errors import UserError
     from ..model import load_model
 
     options = {"refine": refine, "strategy": strategy}
     for name, value in (("alpha_mu", alpha_mu), ("alpha_T", alpha_T)):
-        if value is not None:
-            if not math.isfinite(value):
-                raise UserError(f"--{name.replace('_', '-')} must be a finite number, got {value}")
+        if value is not None:   # finite: the option's type refuses nan and inf
             options[name] = value
     column_map = parse_column_mapping(columns)
     reading = read_options(contact, max_gap, force_offset)

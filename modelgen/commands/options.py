@@ -18,6 +18,17 @@ import click
 
 from ..errors import UserError
 
+class FiniteFloat(click.FloatRange):
+    """A float in a range; nan and inf are refused (click's ``FloatRange`` lets nan through,
+    since every comparison with nan is false)."""
+
+    def convert(self, value, param, ctx):
+        number = click.FLOAT.convert(value, param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"{value!r} is not a finite number.", param, ctx)
+        return super().convert(number, param, ctx)
+
+
 #: seeds are non-negative 63-bit integers (numpy's SeedSequence takes any non-negative integer)
 SEED = click.IntRange(0, 2**63 - 1)
 #: bootstrap resamples
@@ -26,7 +37,7 @@ BOOTSTRAP = click.IntRange(1, 100_000)
 MONTE_CARLO = click.IntRange(0, 10_000_000)
 #: applications per bootstrap block when given (default: chosen from the data); a block longer
 #: than the procedure is cut to its length
-BLOCK_LENGTH = click.FloatRange(1.0, 1_000_000.0)
+BLOCK_LENGTH = FiniteFloat(1.0, 1_000_000.0)
 #: draws per application propagating the identification covariance to max Re (0 = off); the
 #: draws of one model are evaluated in one batch, n_applications x draws parameter sets
 IDENTIFICATION_DRAWS = click.IntRange(0, 10_000)
@@ -40,7 +51,11 @@ FE_MAP = click.IntRange(0, 200)
 CEA_PER_SHIFT = click.IntRange(1, 2000)
 CEA_MAX_SHIFTS = click.IntRange(1, 1000)
 #: waiting for a Dask scheduler to answer, s
-SCHEDULER_TIMEOUT = click.FloatRange(0.1, 600.0)
+SCHEDULER_TIMEOUT = FiniteFloat(0.1, 600.0)
+#: fit: TVR weights, s^2 (default 0.003; see modelgen.identify.tvr)
+TVR_WEIGHT = FiniteFloat(1e-12, 1e6)
+#: fit --discover-consistency: |mean| / standard deviation of every coefficient
+CONSISTENCY = FiniteFloat(0.0, 1e6)
 _SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
 _ADDRESS = re.compile(r"(?:(?P<scheme>[a-z]+)://)?(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9._-]+)(?::(?P<port>\d{1,5}))?\Z")
 

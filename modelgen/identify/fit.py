@@ -58,13 +58,19 @@ def choose_strategy(law: PreparedLaw, options: FitOptions) -> str:
         raise UserError(f"key 'fit.strategy': law {law.name!r} has states; 'algebraic' fits laws without states",
                         source=where)
     if requested in ("equation-error", "output-error") and not law.states:
-        return "algebraic"
+        raise UserError(f"strategy {requested!r} (--strategy or [fit] strategy): law {law.name!r} has no states "
+                        "(nothing to differentiate or simulate); it is fitted by 'algebraic' (or give auto)",
+                        source=where)
     if requested == "equation-error":
         if unmeasured:
             raise UserError(f"key 'fit.strategy': equation error needs every state measured; "
                             f"{', '.join(unmeasured)} has no [measured] column", source=where)
         if law.library is None:
             raise UserError(f"key 'fit.strategy': equation error is not possible: {law.library_error}", source=where)
+        held = [*law.fixed, *law.shared]
+        if held:
+            raise UserError(f"key 'fit.strategy': equation error fits every parameter per application, but "
+                            f"{', '.join(held)} is [fit] fixed or shared; give output-error or auto", source=where)
         return requested
     if requested != "auto":
         return requested
@@ -106,8 +112,43 @@ def estimate(app, law, options=None, signals: Signals | None = None) -> Estimato
     usable = getattr(app, "status", "ok") == "ok"
     if strategy == "equation-error" and opts.refine and est.status_ != "failed" and usable:
         est = _refined(app, prepared, opts, signals, est)
+    if strategy == "equation-error" and usable and _outside_bounds(prepared, est.params_):
+        est = _bounded(app, prepared, opts, signals, est)
     _require_finite(est)
+    _flag_bounds(est)
     return est
+
+
+def _outside_bounds(law: PreparedLaw, params: dict) -> list[str]:
+    """Parameters whose finite estimate lies outside their ``[fit] bounds``."""
+    return [p for p, (lo, hi) in law.bounds.items() if np.isfinite(params.get(p, np.nan))
+            and not lo <= params[p] <= hi]
+
+
+def _bounded(app, law, options, signals, base: Estimator) -> Estimator:
+    """Equation error does not take bounds: where its estimate leaves them, output error (which
+    does) from the estimate clipped into them; the application fails if that fails too."""
+    start = {p: float(np.clip(v, *law.bounds[p])) if p in law.bounds else v
+             for p, v in base.params_.items() if np.isfinite(v)}
+    est = OutputError(law, options, start=start).fit(app, signals)
+    outside = _outside_bounds(law, base.params_)
+    est.diagnostics_["bounded_refit"] = f"equation error gave {', '.join(outside)} outside [fit] bounds"
+    return est
+
+
+def _flag_bounds(est: Estimator) -> None:
+    """Diagnostics ``at_bound``: the parameters whose estimate sits on a ``[fit] bounds`` end
+    (the fit is the constrained optimum there; the data alone would go further)."""
+    notes = []
+    for p, (lo, hi) in est.law.bounds.items():
+        v = est.params_.get(p, np.nan)
+        if p in est.law.fixed or not np.isfinite(v):
+            continue
+        for end, label in ((lo, "lower"), (hi, "upper")):
+            if abs(v - end) <= 1e-9 * max(1.0, abs(end)):
+                notes.append(f"{p}={end:g} ({label} bound)")
+    if notes:
+        est.diagnostics_["at_bound"] = "; ".join(notes)
 
 
 def _equation_error_possible(law: PreparedLaw) -> bool:
@@ -205,6 +246,8 @@ def fit_procedure(procedure, law, executor=None, options=None, chunk_size: int =
     single = not isinstance(law, dict)
     laws = {"law": prepare(law)} if single else {k: prepare(v) for k, v in law.items()}
     opts = FitOptions.coerce(options)
+    for prepared in laws.values():
+        choose_strategy(prepared, opts)   # a strategy a law cannot meet: one line, before any work
     apps = procedure.applications() if hasattr(procedure, "applications") else procedure
     if executor is None:
         rows = fit_applications(apps, laws, opts, finish)
@@ -239,7 +282,8 @@ def parameter_rows(fits: list[ApplicationFit]) -> list[dict]:
     """Flat table rows (one per application) for ``parameters.csv``."""
     rows = []
     bands = list(dict.fromkeys(k for f in fits for k in f.bands))
-    rmse = list(dict.fromkeys(k for f in fits for k in f.diagnostics if k.startswith(("rmse_sim_", "r2_"))))
+    rmse = list(dict.fromkeys(k for f in fits for k in f.diagnostics
+                              if k.startswith(("rmse_sim_", "r2_", "se_shared_"))))
     for f in fits:
         row = {"application": f.application, "law": f.law, "status": f.status, "strategy": f.strategy,
                "reason": f.reason}
@@ -252,6 +296,7 @@ def parameter_rows(fits: list[ApplicationFit]) -> list[dict]:
         for name in bands:
             lo, hi = f.bands.get(name, (np.nan, np.nan))
             row[f"{name}_bias_min"], row[f"{name}_bias_max"] = lo, hi
+        row["at_bound"] = f.diagnostics.get("at_bound", "")
         for k in ("condition_number", *rmse, "n_samples", "rate_hz", "n_missing"):
             row[k] = f.diagnostics.get(k, np.nan)
         for k in READER_COLUMNS:

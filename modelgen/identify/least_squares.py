@@ -29,7 +29,7 @@ from . import gauss_newton
 from .base import Estimator, downsample
 from .casadi_law import compiled
 
-__all__ = ["AlgebraicLeastSquares", "OutputError", "Transform"]
+__all__ = ["AlgebraicLeastSquares", "OutputError", "Transform", "constant_estimate"]
 
 
 class Transform:
@@ -180,23 +180,40 @@ def _embed(cov: np.ndarray, index: list, n: int, blocked: list) -> np.ndarray:
 
 
 class ConstantRefit:
-    """Refit of a bare-parameter coefficient to shifted data: ``mean + d`` (picklable).
+    """Refit of a bare-parameter coefficient to shifted data: ``mean + d`` (picklable),
+    clipped into the ``[fit] bounds`` (``lower``, ``upper``); a ``fixed`` coefficient
+    stays at ``mean`` (its default) whatever the shift.
 
     The band's ends are the measured extremes themselves (``min``, ``max``), not
     ``mean + (extreme - mean)``, which can differ in the last bit.
     """
 
-    def __init__(self, index: int, n_params: int, mean: float, lo: float, hi: float, band: tuple):
+    def __init__(self, index: int, n_params: int, mean: float, lo: float, hi: float, band: tuple,
+                 lower: float = -np.inf, upper: float = np.inf, fixed: bool = False):
         self.index, self.n_params = index, n_params
         self.mean, self.lo, self.hi, self.band = mean, lo, hi, band
+        self.lower, self.upper, self.fixed = lower, upper, fixed
 
     def __call__(self, shifts: np.ndarray) -> np.ndarray:
         out = np.full((shifts.shape[0], self.n_params), np.nan)
         d = shifts[:, 0]
+        if getattr(self, "fixed", False):
+            out[:, self.index] = self.mean
+            return out
         value = self.mean + d
         value = np.where(d == self.band[0], self.lo, np.where(d == self.band[1], self.hi, value))
-        out[:, self.index] = value
+        out[:, self.index] = np.clip(value, getattr(self, "lower", -np.inf), getattr(self, "upper", np.inf))
         return out
+
+
+def constant_estimate(law, mean: float) -> float:
+    """A bare-parameter coefficient's estimate from the mean of the measured coefficient:
+    its default when ``[fit] fixed``, else the mean clipped into its ``[fit] bounds``."""
+    name = law.coefficient
+    if name in law.fixed:
+        return float(law.defaults[name])
+    lo, hi = law.bounds.get(name, (-np.inf, np.inf))
+    return float(np.clip(mean, lo, hi))
 
 
 class AlgebraicLeastSquares(_LeastSquares):
@@ -240,19 +257,32 @@ class AlgebraicLeastSquares(_LeastSquares):
         return self
 
     def _constant(self, mu_s, output, signals):
+        """Closed form for a bare-parameter coefficient: the mean of the smoothed coefficient,
+        or its default when fixed, clipped into its bounds (:func:`constant_estimate`)."""
         law = self.law
         stats = self.coefficient_stats_
-        mean = stats["mu_mean"]
-        self.params_ = {p: (mean if p == law.coefficient else law.defaults.get(p, float("nan"))) for p in law.params}
+        name = law.coefficient
+        fixed = name in law.fixed
+        unclipped = stats["mu_mean"]
+        value = constant_estimate(law, unclipped)
+        self.params_ = {p: (value if p == name else law.defaults.get(p, float("nan"))) for p in law.params}
         self.status_, self.reason_ = "ok", ""
-        band = (stats["mu_min"] - mean, stats["mu_max"] - mean)
+        band = (stats["mu_min"] - value, stats["mu_max"] - value)
         self.bands_ = {output: band}
         idx = downsample(signals.n, self.options.trace_points) if self.options.trace_points else None
         if idx is not None:
             self.trace_ = {"time": signals.time[idx], "measured": {output: mu_s[idx]},
-                           "simulated": {output: np.full(idx.size, mean)}}
-        self._refitter = ConstantRefit(law.params.index(law.coefficient), len(law.params), mean,
-                                       stats["mu_min"], stats["mu_max"], band)
+                           "simulated": {output: np.full(idx.size, value)}}
+        lower, upper = law.bounds.get(name, (-np.inf, np.inf))
+        if fixed:
+            self._refitter = ConstantRefit(law.params.index(name), len(law.params), value, value, value, band,
+                                           fixed=True)
+        elif value != unclipped:   # on a bound: refits are the shifted means, clipped
+            self._refitter = ConstantRefit(law.params.index(name), len(law.params), unclipped, np.nan, np.nan,
+                                           (np.nan, np.nan), lower, upper)
+        else:
+            self._refitter = ConstantRefit(law.params.index(name), len(law.params), value, stats["mu_min"],
+                                           stats["mu_max"], band, lower, upper)
         return self
 
     def _curve(self, p: np.ndarray) -> np.ndarray:

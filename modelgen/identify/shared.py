@@ -36,6 +36,8 @@ def fit_shared(apps, law, fits, options, max_iter: int = 20) -> list:
     if not usable:
         return fits
     ests = {i: _rebuild(apps[i], law, options) for i in usable}
+    if law.coefficient in law.shared and not law.inputs and not law.states:
+        return _shared_constant(fits, {i: e for i, e in ests.items() if e.status_ == "ok"}, law)
     ests = {i: e for i, e in ests.items() if e.status_ == "ok" and hasattr(e, "transform_")}
     if not ests:
         return fits
@@ -136,5 +138,37 @@ def _records(fits, ests, thetas, parts, shared_idx, law):
         est.diagnostics_["shared"] = ", ".join(law.shared)
         for j, name in enumerate(law.shared):
             est.diagnostics_[f"se_shared_{name}"] = float(np.sqrt(abs(cov_shared[j, j])) * abs(factor[j]))
+        out[i] = est.result()
+    return out
+
+
+def _shared_constant(fits, ests, law) -> list:
+    """A bare-parameter coefficient (Coulomb) shared by the procedure: the least-squares value
+    over every observed sample of the usable applications (their means weighted by their
+    sample counts), clipped into the bounds; its standard error is the spread of the
+    application means over the root of their number (applications as replicates)."""
+    from .fit import _flag_bounds
+    from .least_squares import ConstantRefit, constant_estimate
+
+    if not ests:
+        return fits
+    name = law.coefficient
+    means = np.array([e.coefficient_stats_["mu_mean"] for e in ests.values()])
+    counts = np.array([e.diagnostics_.get("n_samples", 1) - e.diagnostics_.get("n_missing", 0)
+                       for e in ests.values()], dtype=np.float64)
+    value = constant_estimate(law, float(np.average(means, weights=np.maximum(counts, 1.0))))
+    se = float(np.std(means, ddof=1) / np.sqrt(means.size)) if means.size > 1 else float("nan")
+    out = list(fits)
+    index = law.params.index(name)
+    for i, est in ests.items():
+        stats = est.coefficient_stats_
+        est.params_ = {**est.params_, name: value}
+        output = next(iter(est.bands_), law.bands[0] if law.bands else name)
+        band = (stats["mu_min"] - value, stats["mu_max"] - value)
+        est.bands_ = {output: band}
+        est._refitter = ConstantRefit(index, len(law.params), value, value, value, band, fixed=True)
+        est.diagnostics_["shared"] = name
+        est.diagnostics_[f"se_shared_{name}"] = se
+        _flag_bounds(est)
         out[i] = est.result()
     return out

@@ -166,6 +166,9 @@ class FitSpec:
 
 
 SIMILARITY_DIMENSIONS = ("quantity", "time")
+#: largest |exponent| of ``[similarity.exponents]``: physical dimensions have small powers, and the
+#: time-scale sweep reaches f = 1e3, so 1e3**10 = 1e30 stays far from overflow
+MAX_SIMILARITY_EXPONENT = 10.0
 FIT_STRATEGIES = ("auto", "equation-error", "algebraic", "output-error")
 INITIAL_STATES = ("steady", "free")
 #: reserved ``[measured]`` key: the column the law's coefficient is compared with
@@ -637,10 +640,21 @@ def _similarity(file: ModelFile, law: LawSpec) -> Similarity | None:
         if not isinstance(entry, dict):
             raise file.fail(where, "expected a table such as { quantity = -1, time = -1 } ({} for unchanged)")
         file.unknown_keys(entry, set(SIMILARITY_DIMENSIONS), where)
-        exponents[pname] = {dim: file.number(entry.get(dim, 0.0), f"{where}.{dim}") for dim in SIMILARITY_DIMENSIONS}
+        exponents[pname] = {dim: _exponent(file, entry.get(dim, 0.0), f"{where}.{dim}")
+                            for dim in SIMILARITY_DIMENSIONS}
     for state in law.states:
         exponents.setdefault(state.name, {dim: 0.0 for dim in SIMILARITY_DIMENSIONS})
     return Similarity(tree, text, exponents)
+
+
+def _exponent(file: ModelFile, value, where: str) -> float:
+    """A similarity exponent: a finite number of magnitude at most :data:`MAX_SIMILARITY_EXPONENT`."""
+    number = file.number(value, where)
+    if abs(number) > MAX_SIMILARITY_EXPONENT:
+        raise file.fail(where, f"exponent {number:g} is outside [-{MAX_SIMILARITY_EXPONENT:g}, "
+                               f"{MAX_SIMILARITY_EXPONENT:g}] (a dimension's power; the scales reach 1e3, so a "
+                               "larger one overflows)")
+    return number
 
 
 def _fit(file: ModelFile, law: LawSpec) -> FitSpec:
