@@ -267,18 +267,26 @@ def _missing(mapping: dict[str, str], present: list[str], path: Path) -> None:
                                 source=str(path))
 
 
-def _first_text(values, path: Path, col: str, row0: int = 0) -> None:
-    """Raise naming the first non-numeric value of a string column (pyarrow array)."""
+#: a number written with a decimal comma (no decimal point, no thousands separator)
+_NUMBER_DECIMAL_COMMA = _NUMBER.replace(r"\d+\.?\d*", r"\d+,?\d*").replace(r"\.\d+", r",\d+")
+
+
+def _first_text(values, path: Path, col: str, row0: int = 0, decimal: str = ".") -> None:
+    """Raise naming the first non-numeric value of a string column (pyarrow array); with
+    ``decimal`` ``","`` a number is written with a decimal comma (``1.234,5`` and ``0.41``
+    are not numbers then)."""
     import pyarrow.compute as pc
 
-    ok = pc.match_substring_regex(values.cast("string"), _NUMBER)
+    ok = pc.match_substring_regex(values.cast("string"), _NUMBER if decimal == "." else _NUMBER_DECIMAL_COMMA)
     ok = ok.fill_null(True).to_numpy(zero_copy_only=False)
     bad = np.flatnonzero(~ok)
     if bad.size:
         k = int(bad[0])
         text = values[k].as_py()
         shown = repr(text if len(text) <= 40 else text[:40] + "...")
-        raise DataFileError(f"column {col!r} is not numeric: row {row0 + k + 1} holds {shown}",
+        hint = (" (the file is read with a decimal comma, as its first data line; a decimal point or a "
+                "thousands separator is not a number then)" if decimal == "," else "")
+        raise DataFileError(f"column {col!r} is not numeric: row {row0 + k + 1} holds {shown}{hint}",
                             source=str(path))
 
 
@@ -419,6 +427,8 @@ def _parquet_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
 CSV_DELIMITERS = (",", ";", "\t")
 _DECIMAL_COMMA = re.compile(r"^\s*\"?[-+]?\d+,\d+(?:[eE][-+]?\d+)?\"?\s*$")
 _DECIMAL_POINT = re.compile(r"\d\.\d")
+#: ``1.234,5``: a decimal comma with a thousands separator (a decimal comma file, refused by the value)
+_THOUSANDS_COMMA = re.compile(r"^\s*\"?[-+]?\d{1,3}(\.\d{3})+,\d+\"?\s*$")
 
 
 #: units a CSV units row (a second header line) may give per column, compared without
@@ -477,7 +487,8 @@ def _csv_layout(lines: list[str]) -> tuple[str, str, list[str] | None]:
         first = data[1] if len(data) > 1 else ""          # a units row: judge the decimal by the data
     if delimiter != "," and first:
         fields = first.split(delimiter)
-        if any(_DECIMAL_COMMA.match(f) for f in fields) and not any(_DECIMAL_POINT.search(f) for f in fields):
+        points = [f for f in fields if _DECIMAL_POINT.search(f) and not _THOUSANDS_COMMA.match(f)]
+        if any(_DECIMAL_COMMA.match(f) or _THOUSANDS_COMMA.match(f) for f in fields) and not points:
             decimal = ","
     return delimiter, decimal, _units_row(lines, delimiter)
 
@@ -515,7 +526,7 @@ def _csv_text_error(path: Path, layout: tuple, cols: list[str], exc: Exception) 
             reader = _csv_reader(path, layout, [col], {col: pa.string()})
             row0 = 0
             for batch in reader:
-                _first_text(batch.column(0), path, col, row0)
+                _first_text(batch.column(0), path, col, row0, layout[1])
                 row0 += batch.num_rows
         except (pa.ArrowException, UnicodeDecodeError) as inner:
             if "UTF8" in str(inner) or isinstance(inner, UnicodeDecodeError):

@@ -113,6 +113,19 @@ class PreparedLaw:
     initial_state: dict = field(default_factory=dict)
     library_error: str = ""
     source: str = ""
+    ranges: dict = field(default_factory=dict)     # "coefficient" or measured state -> (lo, hi)
+
+    def checked_ranges(self) -> list[tuple[str, str, tuple[float, float]]]:
+        """(what, column, (lo, hi)) of every measured value the fit checks: the coefficient
+        (``[fit] ranges`` or the physical coefficient range, whichever column it comes from)
+        and every measured state with a declared range."""
+        from modelgen.symbolic.spec import COEFFICIENT_KEY, COEFFICIENT_RANGE
+
+        out = [("the coefficient of friction", self.coefficient_column,
+                tuple(self.ranges.get(COEFFICIENT_KEY, COEFFICIENT_RANGE)))]
+        out += [(f"state {name!r}", self.outputs[name], tuple(self.ranges[name]))
+                for name in self.measured_states if name in self.ranges]
+        return out
 
     @property
     def measured_states(self) -> tuple[str, ...]:
@@ -177,6 +190,7 @@ def prepare(law) -> PreparedLaw:
         initial_state=dict(fit.initial_state) if fit else {},
         library_error=why,
         source=getattr(law, "source", ""),
+        ranges=dict(getattr(fit, "ranges", {}) or {}),
     )
 
 
@@ -237,6 +251,21 @@ class Signals:
     def reader(self) -> dict:
         """The reader's decisions about the application (trimmed, bridged, offsets, ...)."""
         return dict(getattr(self.app, "decisions", None) or {})
+
+
+def _outside_range(law: PreparedLaw, signals: Signals) -> str:
+    """The first measured value outside its range (:meth:`PreparedLaw.checked_ranges`), as a
+    reason naming the column, the value and its time; "" when all are inside."""
+    for what, column, (lo, hi) in law.checked_ranges():
+        values = signals.raw(column)
+        with np.errstate(invalid="ignore"):
+            bad = np.flatnonzero(np.isfinite(values) & ((values < lo) | (values > hi)))
+        if bad.size:
+            k = int(bad[0])
+            return (f"column {column!r} holds {what}, but {values[k]:.6g} at t = {signals.time[k]:.6g} s "
+                    f"({bad.size} of {values.size} samples) is outside its range [{lo:g}, {hi:g}] "
+                    f"(map the right column in [measured], or declare [fit] ranges)")
+    return ""
 
 
 def _dt(app) -> float:
@@ -340,6 +369,10 @@ class Estimator:
         present = int(np.count_nonzero(np.isfinite(self.signals_.raw(self.coefficient_column()))))
         if present < 20:
             self.reason_ = f"only {present} samples (need >= 20)"
+            return None
+        outside = _outside_range(self.law, self.signals_)
+        if outside:
+            self.reason_ = outside
             return None
         return self.signals_
 

@@ -155,7 +155,10 @@ class FitSpec:
     fixed: parameters held at their defaults; shared: parameters with one value for the
     whole procedure (fitted jointly across applications); bounds: parameter -> (lo, hi);
     strategy: "auto" or a strategy name; initial_state: unmeasured state -> "steady"
-    (its steady state at the first input) or "free" (an extra unknown per application).
+    (its steady state at the first input) or "free" (an extra unknown per application);
+    ranges: ``"coefficient"`` or a measured state -> (lo, hi), the values its measured
+    column may take (a sample outside fails the application); the coefficient's default is
+    :data:`COEFFICIENT_RANGE` whichever column it is compared with.
     """
 
     fixed: tuple[str, ...] = ()
@@ -163,6 +166,7 @@ class FitSpec:
     bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
     strategy: str = "auto"
     initial_state: dict[str, str] = field(default_factory=dict)
+    ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
 
 
 SIMILARITY_DIMENSIONS = ("quantity", "time")
@@ -175,6 +179,8 @@ INITIAL_STATES = ("steady", "free")
 COEFFICIENT_KEY = "coefficient"
 #: the column the coefficient is compared with unless ``[measured]`` says otherwise
 DEFAULT_COEFFICIENT_COLUMN = "mu"
+#: the values a measured coefficient of friction may take unless ``[fit] ranges`` says otherwise
+COEFFICIENT_RANGE = (0.0, 2.0)
 
 
 @dataclass(frozen=True)
@@ -661,7 +667,7 @@ def _fit(file: ModelFile, law: LawSpec) -> FitSpec:
     table = file.table("fit")
     if not table:
         return FitSpec()
-    file.unknown_keys(table, {"fixed", "shared", "bounds", "strategy", "initial_state"}, "fit")
+    file.unknown_keys(table, {"fixed", "shared", "bounds", "strategy", "initial_state", "ranges"}, "fit")
     params = list(law.parameters)
     fixed = _names_list(file, table, "fixed", "fit", params, "parameter")
     shared = _names_list(file, table, "shared", "fit", params, "parameter")
@@ -686,7 +692,21 @@ def _fit(file: ModelFile, law: LawSpec) -> FitSpec:
         if mode not in INITIAL_STATES:
             raise file.fail(where, f"expected one of {', '.join(INITIAL_STATES)}, got {mode!r}")
         initial[sname] = mode
-    return FitSpec(fixed, shared, bounds, strategy, initial)
+    return FitSpec(fixed, shared, bounds, strategy, initial, _ranges(file, law))
+
+
+def _ranges(file: ModelFile, law: LawSpec) -> dict[str, tuple[float, float]]:
+    """``[fit] ranges``: ``coefficient`` or a measured state -> [lo, hi] of its measured column."""
+    measured_states = [s.name for s in law.states if s.name in law.outputs()]
+    allowed = [COEFFICIENT_KEY, *measured_states]
+    ranges = {}
+    for name, value in file.table("fit.ranges").items():
+        where = f"fit.ranges.{name}"
+        if name not in allowed:
+            raise file.fail(where, f"unknown name {name!r} (give '{COEFFICIENT_KEY}' or a measured state: "
+                                   f"{', '.join(allowed)})")
+        ranges[name] = file.interval(value, where)
+    return ranges
 
 
 def _bands(file: ModelFile, law: LawSpec) -> tuple[str, ...]:
