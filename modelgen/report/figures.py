@@ -37,6 +37,21 @@ def _bins(values, n_max: int = 40) -> int | np.ndarray:
     return int(np.clip(np.sqrt(max(x.size, 1)) * 1.5, 5, n_max))
 
 
+def _hist_range(values) -> tuple[float, float] | None:
+    """A histogram range for values whose spread is below the resolution of their magnitude
+    (all equal, or equal to 1e-9 relative: numpy cannot make finite-sized bins there): the
+    values ± max(0.5, 1e-6 |value|). None (numpy's own) otherwise."""
+    x = finite(values)
+    if not x.size:
+        return None
+    lo, hi = float(x.min()), float(x.max())
+    scale = max(abs(lo), abs(hi))
+    if hi - lo > 1e-9 * scale:
+        return None
+    half = max(0.5, 1e-6 * scale)
+    return lo - half, hi + half
+
+
 def _step_cdf(ax, values, **kw):
     x, F = ecdf(values)
     if x.size:
@@ -48,7 +63,7 @@ def mean_cof_histogram(mu_mean) -> bytes:
     fig = _figure()
     ax = fig.add_subplot()
     x = finite(mu_mean)
-    ax.hist(x, bins=_bins(x), color=_COLORS["nominal"], alpha=0.8, edgecolor="white")
+    ax.hist(x, bins=_bins(x), range=_hist_range(x), color=_COLORS["nominal"], alpha=0.8, edgecolor="white")
     ax.set_xlabel("mean coefficient of friction per application")
     ax.set_ylabel("applications")
     ax.set_title(f"Mean COF of {x.size} applications")
@@ -123,7 +138,8 @@ def bias_terms(title: str, time, biases: dict[str, np.ndarray], units: dict[str,
         ax_t.plot(t, b, lw=0.7, color=_COLORS["nominal"])
         ax_t.axhline(0.0, color="k", lw=0.6)
         ax_t.set_ylabel(label)
-        ax_h.hist(finite(b), bins=30, orientation="horizontal", color=_COLORS["nominal"], alpha=0.8)
+        ax_h.hist(finite(b), bins=30, range=_hist_range(b), orientation="horizontal", color=_COLORS["nominal"],
+                  alpha=0.8)
         ax_h.set_xlabel("samples")
     axes[-1][0].set_xlabel("time [s]")
     fig.suptitle(title)
@@ -141,7 +157,7 @@ def bias_comparison(title: str, time, biases: dict[str, np.ndarray]) -> bytes:
         t = time[label] if isinstance(time, dict) else time
         width = np.nanmax(b) - np.nanmin(b) if np.isfinite(b).any() else float("nan")
         ax_t.plot(t, b, lw=0.7, color=color, label=f"{label} (band width {width:.3f})")
-        ax_h.hist(finite(b), bins=30, orientation="horizontal", color=color, alpha=0.5)
+        ax_h.hist(finite(b), bins=30, range=_hist_range(b), orientation="horizontal", color=color, alpha=0.5)
     ax_t.axhline(0.0, color="k", lw=0.6)
     ax_t.set_xlabel("time [s]")
     ax_t.set_ylabel("bias of the COF")
@@ -156,7 +172,8 @@ def nominal_comparison(nominal: dict[str, np.ndarray]) -> bytes:
     fig = _figure(9.0, 3.6)
     ax_h, ax_c = fig.subplots(1, 2)
     allx = np.concatenate([finite(v) for v in nominal.values()] or [np.zeros(1)])
-    bins = np.linspace(allx.min(), allx.max(), 40) if allx.size and allx.max() > allx.min() else 20
+    spread = _hist_range(allx) or ((allx.min(), allx.max()) if allx.size else None)
+    bins = np.linspace(*spread, 40) if spread else 20
     for color, (label, v) in zip(_MODEL_COLORS, nominal.items()):
         ax_h.hist(finite(v), bins=bins, color=color, alpha=0.5, label=label)
         _step_cdf(ax_c, v, color=color, lw=1.6, label=label)

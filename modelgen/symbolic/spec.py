@@ -179,6 +179,8 @@ INITIAL_STATES = ("steady", "free")
 COEFFICIENT_KEY = "coefficient"
 #: the column the coefficient is compared with unless ``[measured]`` says otherwise
 DEFAULT_COEFFICIENT_COLUMN = "mu"
+#: smallest and largest magnitude of a (non-zero) parameter value in a model file
+PARAMETER_MAGNITUDE = (1e-100, 1e100)
 #: the values a measured coefficient of friction may take unless ``[fit] ranges`` says otherwise
 COEFFICIENT_RANGE = (0.0, 2.0)
 
@@ -422,7 +424,7 @@ class ModelFile:
             self.unknown_keys(entry, {"default", "unit", "description"}, where)
             if "default" not in entry:
                 raise self.fail(f"{where}.default", "missing")
-            out[name] = Parameter(name, self.number(entry["default"], f"{where}.default"),
+            out[name] = Parameter(name, self.parameter_value(entry["default"], f"{where}.default"),
                                   self.text(entry, "unit", where), self.text(entry, "description", where),
                                   self.source)
         return out
@@ -435,6 +437,17 @@ class ModelFile:
         if not lo < hi:
             raise self.fail(where, f"lower bound {lo:g} is not below the upper bound {hi:g}")
         return lo, hi
+
+    def parameter_value(self, value, where: str) -> float:
+        """A parameter value: a finite number of magnitude within :data:`PARAMETER_MAGNITUDE`
+        (or zero); beyond it the squares and products of the derivation and the eigenvalue
+        computation overflow or underflow in double precision."""
+        number = self.number(value, where)
+        lo, hi = PARAMETER_MAGNITUDE
+        if number != 0 and not lo <= abs(number) <= hi:
+            raise self.fail(where, f"{number:g} is outside the magnitudes a parameter may have ({lo:g} to {hi:g}, "
+                                   "or 0); give it in another unit")
+        return number
 
     def number(self, value, where: str) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
@@ -692,7 +705,14 @@ def _fit(file: ModelFile, law: LawSpec) -> FitSpec:
         if mode not in INITIAL_STATES:
             raise file.fail(where, f"expected one of {', '.join(INITIAL_STATES)}, got {mode!r}")
         initial[sname] = mode
-    return FitSpec(fixed, shared, bounds, strategy, initial, _ranges(file, law))
+    ranges = _ranges(file, law)
+    symbol = law.coefficient_symbol
+    if symbol in fixed and symbol in law.parameters:
+        lo, hi = ranges.get(COEFFICIENT_KEY, COEFFICIENT_RANGE)
+        if not lo <= law.parameters[symbol].default <= hi:
+            raise file.fail("fit.fixed", f"the coefficient {symbol!r} is held at its default "
+                                         f"{law.parameters[symbol].default:g}, outside its range [{lo:g}, {hi:g}]")
+    return FitSpec(fixed, shared, bounds, strategy, initial, ranges)
 
 
 def _ranges(file: ModelFile, law: LawSpec) -> dict[str, tuple[float, float]]:
@@ -768,7 +788,7 @@ def composed_parameters(composed: ComposedFile, mechanics: dict[str, Parameter],
     parameters.update(law)
     overrides = {}
     for pname, value, where in file.parameter_entries("defaults", parameters):
-        overrides[pname] = file.number(value, where)
+        overrides[pname] = file.parameter_value(value, where)
         old = parameters[pname]
         parameters[pname] = Parameter(old.name, overrides[pname], old.unit, old.description, file.source)
     return parameters, overrides
