@@ -159,7 +159,8 @@ def test_fit_refuses_bad_options_before_any_work(guarded, capsys, tmp_path, args
 def test_output_folders_of_fit_docs_generate_are_checked_first(guarded, capsys, tmp_path, command, case):
     out, _ = _out_cases(tmp_path)[case]
     line = one_line(capsys, [*command, out])
-    assert command[-1] in line and any(text in line for text in ("not a folder", "cannot write into", "cannot write beside", "is a file"))
+    assert command[-1] in line and any(text in line for text in (
+        "not a folder", "cannot write into", "cannot write beside", "is a file"))
 
 
 @pytest.mark.parametrize("argv", [["--bogus"], ["frobnicate"], ["run", "--bogus"], ["data", "synth"]])

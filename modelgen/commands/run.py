@@ -107,6 +107,12 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, scheduler_
                            block_length=block_length, operating_point=operating_point, extremes_check=extremes_check,
                            identification_draws=identification_draws, sweeps=sweeps, fe=fe)
     check_matrix_options({name: registry.model(given) for name, given in loaded.items()}, options)
+    if fit_strategy != "auto":   # a strategy a law cannot meet: one line before any work
+        from ..identify.fit import FitOptions, choose_strategy
+        from ..uq.tasks import prepared_law
+
+        for name in loaded:
+            choose_strategy(prepared_law(name), FitOptions(strategy=fit_strategy))
     stages = Stages(quiet=quiet)
     inputs = [("--data", data)] + [("--models", given) for given in loaded.values()]
     with StagedFolder(out_dir, "run", inputs=inputs) as staging:
