@@ -137,6 +137,7 @@ class StagedFolder:
         tag = f".{self.target.name}.staging-{_host()}-{os.getpid()}-"
         try:
             self.path = Path(tempfile.mkdtemp(prefix=tag, dir=self.parent))
+            os.chmod(self.path, 0o777 & ~_umask())   # the folder's mode as a plain mkdir would give it
         except OSError as exc:
             raise UserError(f"{option}: cannot write beside {text!r} ({exc.strerror}); the output folder's "
                             "parent must be writable") from None

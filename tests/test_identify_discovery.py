@@ -93,9 +93,9 @@ def test_fit_discover_writes_terms_per_application(stops, tmp_path):
     apps = stops[:6] + [dataclasses.replace(held[0], id=7, time=held[0].time + 1000.0)]
     data = tmp_path / "stops.parquet"
     write_procedure(apps, data)
-    assert main(["fit", "--data", str(data), "--model", "hoffmann_ostermeyer", "--out", str(tmp_path),
+    assert main(["fit", "--data", str(data), "--model", "hoffmann_ostermeyer", "--out", str(tmp_path / "out"),
                  "--discover"]) == 0
-    with open(tmp_path / "discovery.csv") as fh:
+    with open(tmp_path / "out" / "discovery.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert [int(r["application"]) for r in rows] == list(range(1, 8))
     assert {"terms_mu", "terms_T_p", "own_terms_mu", "expected_mu", "matches_law", "n_candidates", "source_mu",
@@ -103,7 +103,7 @@ def test_fit_discover_writes_terms_per_application(stops, tmp_path):
     assert all(r["n_candidates"] == "20" and r["terms_mu"] == "mu + T_p + mu*r" for r in rows)
     assert [r["in_pool"] for r in rows] == ["True"] * 6 + ["False"]       # the held speed is not pooled
     assert rows[-1]["excited"] == "False" and float(rows[-1]["variation"]) < 0.2 < float(rows[0]["variation"])
-    with open(tmp_path / "discovery_terms.csv") as fh:
+    with open(tmp_path / "out" / "discovery_terms.csv") as fh:
         terms = list(csv.DictReader(fh))
     assert len(terms) == 40
     assert {r["term"] for r in terms if r["in_structure"] == "True"} == {"mu", "T_p", "mu*r", "1", "r"}
