@@ -303,3 +303,27 @@ def test_a_clean_decimal_comma_file_is_read(capsys, tmp_path):
 
     summary = json.loads(capsys.readouterr().out)
     assert summary["n_applications"] == 2 and summary["ranges"]["normal_force"] == [1000.0, 1000.0]
+
+
+def test_bounds_hold_equation_error_estimates_too(tmp_path):
+    """A law with states fitted by equation error: an estimate outside [fit] bounds is refitted
+    by (bounded) output error, so every reported value lies within them."""
+    from modelgen.data import open_procedure, synthesize
+    from modelgen.identify.fit import fit_procedure
+
+    path = tmp_path / "s.parquet"
+    synthesize(path, 3, duration=10.0, artefacts="none", seed=2)
+    free = fit_procedure(open_procedure(path), _ostermeyer())
+    assert {f.strategy for f in free} == {"equation-error"}
+    alphas = sorted(f.params["alpha"] for f in free)
+    lo, hi = (alphas[0] + alphas[1]) / 2, 2 * alphas[-1]          # the smallest estimate lies below
+    fits = fit_procedure(open_procedure(path), _ostermeyer(bounds={"alpha": (lo, hi)}))
+    for before, after in zip(free, fits):
+        value = after.params["alpha"]
+        assert np.isnan(value) or lo <= value <= hi
+        if before.params["alpha"] < lo:
+            assert after.strategy == "output-error" and "outside [fit] bounds" in after.diagnostics["bounded_refit"]
+            on_bound = abs(value - lo) <= 1e-9 * lo   # output error's own optimum may lie inside
+            assert after.diagnostics.get("at_bound") == (f"alpha={lo:g} (lower bound)" if on_bound else None)
+        else:
+            assert after.strategy == "equation-error" and after.params["alpha"] == before.params["alpha"]

@@ -132,7 +132,10 @@ def _bounded(app, law, options, signals, base: Estimator) -> Estimator:
              for p, v in base.params_.items() if np.isfinite(v)}
     est = OutputError(law, options, start=start).fit(app, signals)
     outside = _outside_bounds(law, base.params_)
-    est.diagnostics_["bounded_refit"] = f"equation error gave {', '.join(outside)} outside [fit] bounds"
+    note = f"equation error gave {', '.join(outside)} outside [fit] bounds"
+    est.diagnostics_["bounded_refit"] = note
+    if est.status_ != "ok":
+        est.reason_ = f"{note}; the bounded output-error refit: {est.reason_}"
     return est
 
 
