@@ -8,6 +8,7 @@ import click
 
 from ..data.procfile import MAX_APPLICATIONS
 from ..data.synth import DURATION_RANGE, MAX_TOTAL_SAMPLES, RATE_RANGE
+from .options import FiniteFloat
 from .reading import read_options, reader_options
 
 COLUMNS_HELP = ("Map documented names (time, application, mu, temperature, normal_force, "
@@ -97,7 +98,8 @@ def _application_lines(records: list[dict]) -> list[str]:
 @click.option("--columns", default=None, metavar="NAME=COLUMN,...", help=COLUMNS_HELP)
 @reader_options
 @click.option("--plot", "plot_out", type=click.Path(dir_okay=False), default=None,
-              help="Write an overview PNG: COF, temperature and |F_n v| over sample number.")
+              help="Write an overview PNG: COF, temperature and |F_n v| over sample number (a new file, or "
+                   "a figure modelgen wrote earlier: any other file is never overwritten).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON (with one record per application).")
 @click.option("--per-application", "per_application", is_flag=True,
               help="Also list every application's trimmed, bridged and offset numbers.")
@@ -112,7 +114,7 @@ def info(files, profile, columns, contact, max_gap, force_offset, plot_out, as_j
     if plot_out:
         from ..data.plot import check_plot_target
 
-        check_plot_target(plot_out)
+        check_plot_target(plot_out, inputs=list(files))
     proc = open_data(files, profile, columns, options)
     if strict:
         proc.require_usable()
@@ -161,18 +163,6 @@ def info(files, profile, columns, contact, max_gap, force_offset, plot_out, as_j
     if plot_out:
         lines.append(f"plot          {plot_out}")
     click.echo("\n".join(lines))
-
-
-class FiniteFloat(click.FloatRange):
-    """A float in a closed range; nan and inf are refused (click's FloatRange lets nan through)."""
-
-    def convert(self, value, param, ctx):
-        import math
-
-        number = click.FLOAT.convert(value, param, ctx)
-        if not math.isfinite(number):
-            self.fail(f"{value!r} is not a finite number.", param, ctx)
-        return super().convert(number, param, ctx)
 
 
 @command.command("synth")

@@ -7,8 +7,7 @@ import click
 from . import options as opt
 from .reading import data_source, read_options, reader_options
 
-#: TVR weights, s^2 (default 0.003; see modelgen.identify.tvr)
-TVR_WEIGHT = click.FloatRange(1e-12, 1e6)
+TVR_WEIGHT = opt.TVR_WEIGHT
 
 
 @click.command("fit")
@@ -20,7 +19,8 @@ TVR_WEIGHT = click.FloatRange(1e-12, 1e6)
 @click.option("--model", "model", default="hoffmann_ostermeyer", show_default=True,
               help="Shipped model name or path to a model .toml; its friction law is fitted.")
 @click.option("--out", "out", type=click.Path(file_okay=False), required=True,
-              help="Output directory; parameters.csv is written there.")
+              help="Output folder (parameters.csv, discovery files), replaced as a whole at the end; it must "
+                   "be new, empty or an unchanged output of an earlier fit, and hold none of the inputs.")
 @click.option("--columns", default=None, metavar="NAME=COLUMN,...",
               help="Map documented column names to the file's, e.g. mu=COF,temperature=T_disc.")
 @click.option("--jobs", type=opt.workers_type(0), default=1, show_default=True,
@@ -37,7 +37,7 @@ TVR_WEIGHT = click.FloatRange(1e-12, 1e6)
               show_default=True,
               help="Applications the structure is selected from jointly: those whose inputs vary (excited), "
                    "all, or none (each application alone).")
-@click.option("--discover-consistency", type=click.FloatRange(0.0, 1e6), default=3.0, show_default=True,
+@click.option("--discover-consistency", type=opt.CONSISTENCY, default=3.0, show_default=True,
               help="Smallest |mean| / standard deviation across the pooled applications of every coefficient "
                    "of the structure (3: each scatters by less than a third of its mean).")
 @click.option("--alpha-mu", type=TVR_WEIGHT, default=None, help="TVR weight for the COF, s^2 (1e-12..1e6).")
@@ -60,18 +60,12 @@ def command(data, profile, model, out, columns, jobs, refine, strategy, discover
     values and the application's own selection, OUT/discovery_terms.csv the bootstrap
     inclusion and consistency per term.
     """
-    import math
-
-    from ..data import default_procedure, open_procedure, parse_column_mapping
-    from ..errors import UserError
-    from ..identify.fit import FitOptions, fit_procedure, parameter_rows, prepare
+    from ..data import parse_column_mapping
     from ..model import load_model
 
     options = {"refine": refine, "strategy": strategy}
     for name, value in (("alpha_mu", alpha_mu), ("alpha_T", alpha_T)):
-        if value is not None:
-            if not math.isfinite(value):
-                raise UserError(f"--{name.replace('_', '-')} must be a finite number, got {value}")
+        if value is not None:   # finite: the option's type refuses nan and inf
             options[name] = value
     column_map = parse_column_mapping(columns)
     reading = read_options(contact, max_gap, force_offset)
@@ -80,10 +74,36 @@ def command(data, profile, model, out, columns, jobs, refine, strategy, discover
         from ..identify.discovery import DiscoveryOptions
 
         DiscoveryOptions(degree=discover_degree, **settings)   # bad settings fail before any work
-    out_dir = opt.writable_folder(out)  # before any work
-    model_obj = load_model(model)
+    from ..atomic import StagedFolder
+
+    inputs = [("--data", d) for d in data or ()] + [("--model", model)]
+    with StagedFolder(out, "fit", inputs=inputs) as staging:  # before any work
+        out_dir = staging.target
+        model_obj = load_model(model)
+        source = data_source(data, profile, columns, reading)
+        counts, found, fits, procedure, law = _fit(source, column_map, reading, model_obj, jobs, options, discover,
+                                                   discover_degree, settings, staging.path)
+    target = out_dir / "parameters.csv"
+    if not counts["ok"] and not counts["non-identifiable"]:
+        from ..data.reasons import no_usable
+
+        raise no_usable(len(fits), [f.reason for f in fits], source=str(procedure.path),
+                        prefix=f"{model_obj.name}: ", suffix=f"; per application in {target}")
+    used = sorted({f.strategy for f in fits if f.strategy})
+    click.echo(f"fitted {law.name} to {len(fits)} applications by {', '.join(used) or 'no strategy'} "
+               f"({counts['ok']} ok, {counts['non-identifiable']} non-identifiable, {counts['failed']} failed)"
+               f" -> {target}")
+    if found is not None:
+        _report_discovery(found, out_dir)
+
+
+def _fit(source, column_map, reading, model_obj, jobs, options, discover, discover_degree, settings, folder):
+    """Fit (and discover) over the procedure (``source``: an opened procedure, a path or None for
+    the default); the CSV files are written into ``folder``."""
+    from ..data import default_procedure, open_procedure
+    from ..identify.fit import FitOptions, fit_procedure, parameter_rows, prepare
+
     law = model_obj.symbolic.friction_law
-    source = data_source(data, profile, columns, reading)
     procedure = (source if not isinstance(source, str | type(None)) else
                  open_procedure(source if source else default_procedure(), columns=column_map, options=reading))
     procedure.require_usable()
@@ -101,20 +121,14 @@ def command(data, profile, model, out, columns, jobs, refine, strategy, discover
             fits = fit_procedure(procedure, prepared, executor=executor, options=FitOptions(**options))
             if discover:
                 found = _discover(procedure, law, discover_degree, settings, options, executor)
-    target = out_dir / "parameters.csv"
-    _write_csv(target, parameter_rows(fits), ["application", "law", "status", "strategy", "reason"])
-    counts = {s: sum(f.status == s for f in fits) for s in ("ok", "non-identifiable", "failed")}
-    if not counts["ok"] and not counts["non-identifiable"]:
-        from ..data.reasons import no_usable
-
-        raise no_usable(len(fits), [f.reason for f in fits], source=str(procedure.path),
-                        prefix=f"{model_obj.name}: ", suffix=f"; per application in {target}")
-    used = sorted({f.strategy for f in fits if f.strategy})
-    click.echo(f"fitted {law.name} to {len(fits)} applications by {', '.join(used) or 'no strategy'} "
-               f"({counts['ok']} ok, {counts['non-identifiable']} non-identifiable, {counts['failed']} failed)"
-               f" -> {target}")
+    _write_csv(folder / "parameters.csv", parameter_rows(fits), ["application", "law", "status", "strategy", "reason"])
     if found is not None:
-        _report_discovery(found, out_dir)
+        from ..identify.discovery import discovery_rows, structure_rows
+
+        _write_csv(folder / "discovery.csv", discovery_rows(found), ["application", "status"])
+        _write_csv(folder / "discovery_terms.csv", structure_rows(found), ["state", "term"])
+    counts = {s: sum(f.status == s for f in fits) for s in ("ok", "non-identifiable", "failed")}
+    return counts, found, fits, procedure, law
 
 
 def _discover(procedure, law, degree, settings, fit_options, executor):
@@ -128,11 +142,9 @@ def _discover(procedure, law, degree, settings, fit_options, executor):
 
 
 def _report_discovery(found, out_dir) -> None:
-    from ..identify.discovery import discovery_rows, structure_rows
+    from ..identify.discovery import discovery_rows
 
     rows = discovery_rows(found)
-    _write_csv(out_dir / "discovery.csv", rows, ["application", "status"])
-    _write_csv(out_dir / "discovery_terms.csv", structure_rows(found), ["state", "term"])
     own = sum(1 for d in found if d.own_matches_law)
     pooled = {s: found.found(s) for s in found.term_names}
     if pooled and all(t is not None for t in pooled.values()):

@@ -21,7 +21,8 @@ from .reading import data_source, read_options, reader_options
               help="Comma-separated shipped model names or .toml paths.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="modelgen-study", show_default=True,
               help="Output folder (summary.json, applications.csv, figures, report.html), replaced as a whole "
-                   "at the end; it must be new, empty or the output of an earlier run.")
+                   "at the end; it must be new, empty or an unchanged output of an earlier run (its "
+                   ".modelgen-output.json lists the files modelgen wrote), and hold none of the inputs.")
 @click.option("--seed", type=opt.SEED, default=0, show_default=True, help="Seed of bootstrap and Monte Carlo.")
 @click.option("--workers", type=opt.workers_type(), default=None,
               help=f"Run per-application work in N local processes (1..{opt.max_workers()}: the usable CPUs).")
@@ -87,7 +88,7 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     from ..atomic import StagedFolder, write_text
     from ..data import parse_column_mapping
     from ..report.equations import model_equations
-    from ..report.write import is_output_file, summary_json, write_outputs
+    from ..report.write import summary_json, write_outputs
     from .. import registry
     from ..uq.executor import make_executor
     from ..uq.operating import check_declarations
@@ -100,6 +101,7 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     address = opt.scheduler_address(scheduler)
     column_map = parse_column_mapping(columns) or None
     reading = read_options(contact, max_gap, force_offset)
+    given_data = list(data or ())
     data = data_source(data, profile, columns, reading)
     if not isinstance(data, str | type(None)):
         column_map = None
@@ -116,8 +118,15 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
                            identification_draws=identification_draws, sweeps=sweeps, fe=fe,
                            brake_frequency=brake_frequency)
     check_matrix_options({name: registry.model(given) for name, given in loaded.items()}, options)
+    if fit_strategy != "auto":   # a strategy a law cannot meet: one line before any work
+        from ..identify.fit import FitOptions, choose_strategy
+        from ..uq.tasks import prepared_law
+
+        for name in loaded:
+            choose_strategy(prepared_law(name), FitOptions(strategy=fit_strategy))
     stages = Stages(quiet=quiet)
-    with StagedFolder(out_dir, replaceable=is_output_file) as staging:
+    inputs = [("--data", d) for d in given_data] + [("--models", given) for given in loaded.values()]
+    with StagedFolder(out_dir, "run", inputs=inputs) as staging:
         with make_executor(workers=workers, scheduler=address, timeout=scheduler_timeout) as executor:
             result = run_study(data, column_map, options, executor, stages)
         with stages.stage("report"):

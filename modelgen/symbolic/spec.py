@@ -161,7 +161,10 @@ class FitSpec:
     fixed: parameters held at their defaults; shared: parameters with one value for the
     whole procedure (fitted jointly across applications); bounds: parameter -> (lo, hi);
     strategy: "auto" or a strategy name; initial_state: unmeasured state -> "steady"
-    (its steady state at the first input) or "free" (an extra unknown per application).
+    (its steady state at the first input) or "free" (an extra unknown per application);
+    ranges: ``"coefficient"`` or a measured state -> (lo, hi), the values its measured
+    column may take (a sample outside fails the application); the coefficient's default is
+    :data:`COEFFICIENT_RANGE` whichever column it is compared with.
     """
 
     fixed: tuple[str, ...] = ()
@@ -169,15 +172,23 @@ class FitSpec:
     bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
     strategy: str = "auto"
     initial_state: dict[str, str] = field(default_factory=dict)
+    ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
 
 
 SIMILARITY_DIMENSIONS = ("quantity", "time")
+#: largest |exponent| of ``[similarity.exponents]``: physical dimensions have small powers, and the
+#: time-scale sweep reaches f = 1e3, so 1e3**10 = 1e30 stays far from overflow
+MAX_SIMILARITY_EXPONENT = 10.0
 FIT_STRATEGIES = ("auto", "equation-error", "algebraic", "output-error")
 INITIAL_STATES = ("steady", "free")
 #: reserved ``[measured]`` key: the column the law's coefficient is compared with
 COEFFICIENT_KEY = "coefficient"
 #: the column the coefficient is compared with unless ``[measured]`` says otherwise
 DEFAULT_COEFFICIENT_COLUMN = "mu"
+#: smallest and largest magnitude of a (non-zero) parameter value in a model file
+PARAMETER_MAGNITUDE = (1e-100, 1e100)
+#: the values a measured coefficient of friction may take unless ``[fit] ranges`` says otherwise
+COEFFICIENT_RANGE = (0.0, 2.0)
 
 
 @dataclass(frozen=True)
@@ -419,7 +430,7 @@ class ModelFile:
             self.unknown_keys(entry, {"default", "unit", "description", "sign"}, where)
             if "default" not in entry:
                 raise self.fail(f"{where}.default", "missing")
-            default = self.number(entry["default"], f"{where}.default")
+            default = self.parameter_value(entry["default"], f"{where}.default")
             sign = self.sign(entry, where, default)
             out[name] = Parameter(name, default, self.text(entry, "unit", where),
                                   self.text(entry, "description", where), self.source, sign)
@@ -446,6 +457,17 @@ class ModelFile:
         if not lo < hi:
             raise self.fail(where, f"lower bound {lo:g} is not below the upper bound {hi:g}")
         return lo, hi
+
+    def parameter_value(self, value, where: str) -> float:
+        """A parameter value: a finite number of magnitude within :data:`PARAMETER_MAGNITUDE`
+        (or zero); beyond it the squares and products of the derivation and the eigenvalue
+        computation overflow or underflow in double precision."""
+        number = self.number(value, where)
+        lo, hi = PARAMETER_MAGNITUDE
+        if number != 0 and not lo <= abs(number) <= hi:
+            raise self.fail(where, f"{number:g} is outside the magnitudes a parameter may have ({lo:g} to {hi:g}, "
+                                   "or 0); give it in another unit")
+        return number
 
     def number(self, value, where: str) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
@@ -657,17 +679,28 @@ def _similarity(file: ModelFile, law: LawSpec) -> Similarity | None:
         if not isinstance(entry, dict):
             raise file.fail(where, "expected a table such as { quantity = -1, time = -1 } ({} for unchanged)")
         file.unknown_keys(entry, set(SIMILARITY_DIMENSIONS), where)
-        exponents[pname] = {dim: file.number(entry.get(dim, 0.0), f"{where}.{dim}") for dim in SIMILARITY_DIMENSIONS}
+        exponents[pname] = {dim: _exponent(file, entry.get(dim, 0.0), f"{where}.{dim}")
+                            for dim in SIMILARITY_DIMENSIONS}
     for state in law.states:
         exponents.setdefault(state.name, {dim: 0.0 for dim in SIMILARITY_DIMENSIONS})
     return Similarity(tree, text, exponents)
+
+
+def _exponent(file: ModelFile, value, where: str) -> float:
+    """A similarity exponent: a finite number of magnitude at most :data:`MAX_SIMILARITY_EXPONENT`."""
+    number = file.number(value, where)
+    if abs(number) > MAX_SIMILARITY_EXPONENT:
+        raise file.fail(where, f"exponent {number:g} is outside [-{MAX_SIMILARITY_EXPONENT:g}, "
+                               f"{MAX_SIMILARITY_EXPONENT:g}] (a dimension's power; the scales reach 1e3, so a "
+                               "larger one overflows)")
+    return number
 
 
 def _fit(file: ModelFile, law: LawSpec) -> FitSpec:
     table = file.table("fit")
     if not table:
         return FitSpec()
-    file.unknown_keys(table, {"fixed", "shared", "bounds", "strategy", "initial_state"}, "fit")
+    file.unknown_keys(table, {"fixed", "shared", "bounds", "strategy", "initial_state", "ranges"}, "fit")
     params = list(law.parameters)
     fixed = _names_list(file, table, "fixed", "fit", params, "parameter")
     shared = _names_list(file, table, "shared", "fit", params, "parameter")
@@ -696,7 +729,28 @@ def _fit(file: ModelFile, law: LawSpec) -> FitSpec:
         if mode not in INITIAL_STATES:
             raise file.fail(where, f"expected one of {', '.join(INITIAL_STATES)}, got {mode!r}")
         initial[sname] = mode
-    return FitSpec(fixed, shared, bounds, strategy, initial)
+    ranges = _ranges(file, law)
+    symbol = law.coefficient_symbol
+    if symbol in fixed and symbol in law.parameters:
+        lo, hi = ranges.get(COEFFICIENT_KEY, COEFFICIENT_RANGE)
+        if not lo <= law.parameters[symbol].default <= hi:
+            raise file.fail("fit.fixed", f"the coefficient {symbol!r} is held at its default "
+                                         f"{law.parameters[symbol].default:g}, outside its range [{lo:g}, {hi:g}]")
+    return FitSpec(fixed, shared, bounds, strategy, initial, ranges)
+
+
+def _ranges(file: ModelFile, law: LawSpec) -> dict[str, tuple[float, float]]:
+    """``[fit] ranges``: ``coefficient`` or a measured state -> [lo, hi] of its measured column."""
+    measured_states = [s.name for s in law.states if s.name in law.outputs()]
+    allowed = [COEFFICIENT_KEY, *measured_states]
+    ranges = {}
+    for name, value in file.table("fit.ranges").items():
+        where = f"fit.ranges.{name}"
+        if name not in allowed:
+            raise file.fail(where, f"unknown name {name!r} (give '{COEFFICIENT_KEY}' or a measured state: "
+                                   f"{', '.join(allowed)})")
+        ranges[name] = file.interval(value, where)
+    return ranges
 
 
 def _bands(file: ModelFile, law: LawSpec) -> tuple[str, ...]:
@@ -758,7 +812,7 @@ def composed_parameters(composed: ComposedFile, mechanics: dict[str, Parameter],
     parameters.update(law)
     overrides = {}
     for pname, value, where in file.parameter_entries("defaults", parameters):
-        overrides[pname] = file.number(value, where)
+        overrides[pname] = file.parameter_value(value, where)
         old = parameters[pname]
         if old.sign and not overrides[pname] * old.sign > 0:
             raise file.fail(where, f"{overrides[pname]:g} does not have the declared sign "
