@@ -1,7 +1,8 @@
 """Invariants over every fit the test suite made (this module runs last: file order).
 
-No application is ``ok`` with a NaN parameter, whatever the strategy or law. When this
-module runs alone, it first fits every shipped law to a small procedure that excites it.
+No application is ``ok`` with a NaN parameter, or with a parameter outside the bounds its
+shipped law file declares admissible, whatever the strategy or law. When this module runs
+alone, it first fits every shipped law to a small procedure that excites it.
 """
 
 from __future__ import annotations
@@ -34,5 +35,12 @@ def test_no_ok_fit_has_a_nan_parameter():
            if status == "ok" and not all(math.isfinite(v) for v in params.values())]
     assert not bad, bad[:5]
     # and the statuses are the documented ones
-    assert {status for _, status, _, _ in FITS} <= {"ok", "non-identifiable", "failed"}
+    assert {status for _, status, _, _ in FITS} <= {"ok", "non-identifiable", "inadmissible", "failed"}
+    bounds = {}
+    for name in shipped_models():
+        law = registry.model(name).law
+        bounds[law.name] = law.admissible.get("bounds", {})
+    outside = [(law, params) for law, status, params, _ in FITS if status == "ok" and law in bounds
+               and any(not lo <= params.get(p, lo) <= hi for p, (lo, hi) in bounds[law].items())]
+    assert not outside, outside[:5]
     assert np.mean([status == "ok" for _, status, _, _ in FITS]) > 0.5

@@ -98,15 +98,16 @@ def command(data, model, out, columns, jobs, refine, strategy, discover, discove
                 found = _discover(procedure, law, discover_degree, settings, options, executor)
     target = out_dir / "parameters.csv"
     _write_csv(target, parameter_rows(fits), ["application", "law", "status", "strategy", "reason"])
-    counts = {s: sum(f.status == s for f in fits) for s in ("ok", "non-identifiable", "failed")}
-    if not counts["ok"] and not counts["non-identifiable"]:
+    counts = {s: sum(f.status == s for f in fits) for s in ("ok", "non-identifiable", "inadmissible", "failed")}
+    if not counts["ok"] and not counts["non-identifiable"] and not counts["inadmissible"]:
         from ..data.reasons import no_usable
 
         raise no_usable(len(fits), [f.reason for f in fits], source=str(procedure.path),
                         prefix=f"{model_obj.name}: ", suffix=f"; per application in {target}")
     used = sorted({f.strategy for f in fits if f.strategy})
     click.echo(f"fitted {law.name} to {len(fits)} applications by {', '.join(used) or 'no strategy'} "
-               f"({counts['ok']} ok, {counts['non-identifiable']} non-identifiable, {counts['failed']} failed)"
+               f"({counts['ok']} ok, {counts['non-identifiable']} non-identifiable, "
+               f"{counts['inadmissible']} inadmissible, {counts['failed']} failed)"
                f" -> {target}")
     if found is not None:
         _report_discovery(found, out_dir)

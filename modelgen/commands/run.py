@@ -120,10 +120,17 @@ def command(data, columns, models, out_dir, seed, workers, scheduler, scheduler_
         for name, r in result.summary["results"].items():
             p = r["p_stable"]
             ci = r["bootstrap"]["nominal"]
-            click.echo(f"{name}: P(stable) = {p['nominal']:.4f}  [{p['min']:.4f}, {p['max']:.4f}] (alpha = 0), "
-                       f"{100 * r['bootstrap']['level']:.0f} % CI {ci['lo']:.4f}..{ci['hi']:.4f} "
-                       f"({r['bootstrap']['method']} bootstrap, block {r['bootstrap']['block_length']:g}), "
-                       f"{r['n_applications']} applications, {r['n_failed']} excluded")
+            fit = r.get("adequacy", {})
+            if not p.get("determined", True):
+                click.echo(f"{name}: P(stable) not determined ({r['n_applications']} applications usable, "
+                           f"{r['n_failed']} excluded)")
+            else:
+                click.echo(f"{name}: P(stable) = {p['nominal']:.4f}  [{p['min']:.4f}, {p['max']:.4f}] (alpha = 0), "
+                           f"{100 * r['bootstrap']['level']:.0f} % CI {ci['lo']:.4f}..{ci['hi']:.4f} "
+                           f"({r['bootstrap']['method']} bootstrap, block {r['bootstrap']['block_length']:g}), "
+                           f"{r['n_applications']} applications, {r['n_failed']} excluded")
+            if fit.get("sentence"):
+                click.echo(f"{name}: {fit['sentence']}")
         if result.summary["data"].get("synthetic"):
             click.echo("data: the built-in synthetic procedure (demonstration numbers, not a measurement; "
                        "give yours with --data)")

@@ -16,7 +16,7 @@ import numpy as np
 
 from .tvr import smooth, smooth_quadratic
 
-STATUSES = ("ok", "non-identifiable", "failed")
+STATUSES = ("ok", "non-identifiable", "inadmissible", "failed")
 
 
 @dataclass(frozen=True)
@@ -254,7 +254,8 @@ def downsample(n: int, points: int) -> np.ndarray:
 class ApplicationFit:
     """Result of fitting one application (picklable).
 
-    application: id; law: law name; status: "ok" | "non-identifiable" | "failed";
+    application: id; law: law name; status: "ok" | "non-identifiable" | "inadmissible"
+    (finite parameters outside the law file's ``[admissible]`` region) | "failed";
     reason: why not ok ("" if ok); strategy: "equation-error" | "algebraic" |
     "output-error" (or "" when nothing was fitted); params: law parameter -> value
     (tribometer units, NaN when not determined); covariance: (n_params, n_params) in the

@@ -35,6 +35,7 @@ import numpy as np
 
 from ..data.validate import READER_COLUMNS
 from ..errors import UserError
+from . import adequacy, admissible
 from .base import ApplicationFit, Estimator, FitOptions, PreparedLaw, Signals, failed, prepare
 from .equation_error import BatchRefit, EquationError
 from .least_squares import AlgebraicLeastSquares, OutputError
@@ -107,6 +108,61 @@ def estimate(app, law, options=None, signals: Signals | None = None) -> Estimato
     if strategy == "equation-error" and opts.refine and est.status_ != "failed" and usable:
         est = _refined(app, prepared, opts, signals, est)
     _require_finite(est)
+    if est.status_ == "ok" and admissible.declared(prepared.law):
+        est = _require_admissible(est, app, prepared, opts, signals)
+    if est.status_ in ("ok", "inadmissible") and est.trace_ is not None:
+        raw = {name: signals.raw(column) for name, column in prepared.outputs.items()}
+        est.diagnostics_.update(adequacy.statistics(est.trace_, raw, signals.time))
+    return est
+
+
+def _operating_inputs(law: PreparedLaw, signals: Signals) -> dict:
+    """The application's operating point: the mean of each measured input over its samples."""
+    out = {}
+    for name in law.inputs:
+        raw = signals.raw(law.column(name))
+        out[name] = float(np.nanmean(raw)) if np.isfinite(raw).any() else float("nan")
+    return out
+
+
+def _state_hint(law: PreparedLaw, signals: Signals) -> dict:
+    """Mean measured value of each measured state (a start for the law's steady state)."""
+    out = {}
+    for name in law.measured_states:
+        raw = signals.raw(law.column(name))
+        if np.isfinite(raw).any():
+            out[name] = float(np.nanmean(raw))
+    return out
+
+
+def _require_admissible(est: Estimator, app, law: PreparedLaw, options: FitOptions, signals: Signals) -> Estimator:
+    """``ok`` only inside the law file's ``[admissible]`` region. An equation-error fit
+    outside it is refitted by output error from a start inside the bounds (which keeps
+    one-signed parameters on their side); a fit that stays outside is ``inadmissible``
+    with what it breaks."""
+    inputs, hint = _operating_inputs(law, signals), _state_hint(law, signals)
+    broken = admissible.violations(law.law, est.params_, inputs, hint, skip=law.fixed)
+    if not broken:
+        return est
+    if est.strategy_ == "equation-error" and law.states:
+        start = {k: v for k, v in admissible.project(law.law, est.params_).items() if np.isfinite(v)}
+        oe = OutputError(law, options, start=start).fit(app, signals)
+        _require_finite(oe)
+        again = admissible.violations(law.law, oe.params_, inputs, hint, skip=law.fixed) if oe.status_ == "ok" \
+            else None
+        if again == []:
+            oe.diagnostics_["admissible_refit"] = ("equation error gave " + "; ".join(broken)
+                                                   + ": refitted by output error inside the admissible region")
+            return oe
+        reason = "outside the law's admissible region: " + "; ".join(broken)
+        if again:
+            reason += "; refitted inside its bounds by output error: " + "; ".join(again)
+        elif oe.status_ != "ok":
+            reason += f"; refitted inside its bounds by output error: {oe.reason_ or oe.status_}"
+        est.status_, est.reason_ = "inadmissible", reason
+        return est
+    est.status_ = "inadmissible"
+    est.reason_ = "outside the law's admissible region: " + "; ".join(broken)
     return est
 
 
@@ -239,7 +295,8 @@ def parameter_rows(fits: list[ApplicationFit]) -> list[dict]:
     """Flat table rows (one per application) for ``parameters.csv``."""
     rows = []
     bands = list(dict.fromkeys(k for f in fits for k in f.bands))
-    rmse = list(dict.fromkeys(k for f in fits for k in f.diagnostics if k.startswith(("rmse_sim_", "r2_"))))
+    rmse = list(dict.fromkeys(k for f in fits for k in f.diagnostics
+                              if k.startswith(("rmse_sim_", "r2_", adequacy.PREFIX))))
     for f in fits:
         row = {"application": f.application, "law": f.law, "status": f.status, "strategy": f.strategy,
                "reason": f.reason}

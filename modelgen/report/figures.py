@@ -69,13 +69,15 @@ def stability_cdfs(title: str, nominal, lower, upper, p_stable: dict) -> bytes:
     ax.axvline(0.0, color="k", lw=0.8, ls="--")
     for key, marker in (("nominal", "o"), ("min", "v"), ("max", "^")):
         ax.plot([0.0], [p_stable[key]], marker=marker, color="k", ms=6, ls="none")
-    ax.text(0.02, 0.97, "P(stable) = {:.3f}  [{:.3f}, {:.3f}]".format(
-        p_stable["nominal"], p_stable["min"], p_stable["max"]), transform=ax.transAxes, va="top")
+    text = ("P(stable) not determined" if p_stable.get("determined", True) is False else
+            "P(stable) = {:.3f}  [{:.3f}, {:.3f}]".format(p_stable["nominal"], p_stable["min"], p_stable["max"]))
+    ax.text(0.02, 0.97, text, transform=ax.transAxes, va="top")
     ax.set_xlabel("max Re(\u03bb)  [1/s]")
     ax.set_ylabel("cumulative probability")
     ax.set_ylim(0.0, 1.02)
     ax.set_title(title)
-    ax.legend(loc="lower right", fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="lower right", fontsize=8)
     return _png(fig)
 
 

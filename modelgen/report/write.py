@@ -115,7 +115,18 @@ def _row(ms, i: int, rec) -> dict:
     row["stable_nominal"] = bool(nominal < 0) if np.isfinite(nominal) else None
     for name, values in getattr(ms, "columns", {}).items():
         row[name] = values[i]
+    row.update(getattr(rec, "adequacy", {}) or {})
     return row
+
+
+def _adequacy_columns(result) -> list[str]:
+    """The per-application adequacy statistics (``adequacy_r2_<output>``,
+    ``adequacy_structured_<output>``, ``adequacy_runs_<output>``), in the order first seen."""
+    cols: list[str] = []
+    for ms in result.models.values():
+        for rec in ms.records:
+            cols += [c for c in (getattr(rec, "adequacy", {}) or {}) if c not in cols]
+    return cols
 
 
 def application_rows(result) -> tuple[list[str], list[dict]]:
@@ -132,7 +143,8 @@ def application_rows(result) -> tuple[list[str], list[dict]]:
     reader = getattr(result, "reader", {})
     rows = [{**_row(ms, i, rec), **reader.get(rec.application, {})}
             for ms in result.models.values() for i, rec in enumerate(ms.records)]
-    return _BASE_COLUMNS + band_cols + param_cols + _TAIL_COLUMNS + _extra_columns(result) + list(READER_COLUMNS), rows
+    return (_BASE_COLUMNS + band_cols + param_cols + _TAIL_COLUMNS + _extra_columns(result)
+            + _adequacy_columns(result) + list(READER_COLUMNS), rows)
 
 
 def applications_csv(result) -> str:

@@ -41,7 +41,7 @@ from .similarity import check_similarity
 from .spec import FitSpec, LawSpec, ModelSpec
 
 #: bump when the derivation changes; part of the on-disk cache key
-SYMBOLIC_VERSION = 1
+SYMBOLIC_VERSION = 2
 
 
 @dataclass
@@ -58,7 +58,10 @@ class FrictionLaw:
     "text": as written, "exponents": name -> {"quantity": e, "time": e}};
     ``fit``: the law file's :class:`~modelgen.symbolic.spec.FitSpec`;
     ``defaults``: parameter name -> default value (the composed model's overrides applied);
-    ``units``: parameter and state name -> unit text; ``source``: the law file's path.
+    ``units``: parameter and state name -> unit text; ``source``: the law file's path;
+    ``admissible``: where the law is physical (``[admissible]``): {"bounds": name -> (lo, hi),
+    "conditions": [(reason, sympy expression in the parameters that must be > 0)],
+    "relax": bool, "jacobian": d(rates)/d(states) (n_states, n_states) sympy Matrix}.
     """
 
     name: str
@@ -77,6 +80,7 @@ class FrictionLaw:
     defaults: dict = field(default_factory=dict)
     units: dict = field(default_factory=dict)
     source: str = ""
+    admissible: dict = field(default_factory=dict)
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
@@ -229,9 +233,19 @@ def friction_law(law: LawSpec, check=None) -> tuple[FrictionLaw, dict]:
         fit=law.fit, defaults={name: p.default for name, p in law.parameters.items()},
         units={**{n: p.unit for n, p in law.parameters.items()}, **{s.name: s.unit for s in law.states}},
         source=str(law.path),
+        admissible=_admissible(law, namespace, rates, states),
     )
     check_similarity(law_obj)
     return law_obj, namespace
+
+
+def _admissible(law: LawSpec, namespace: dict, rates: sp.Matrix, states: tuple) -> dict:
+    """The law's admissible region in sympy (see :class:`FrictionLaw`)."""
+    spec = law.admissible
+    return {"bounds": dict(spec.bounds),
+            "conditions": [(c.reason, expressions.to_sympy(c.tree, namespace)) for c in spec.conditions],
+            "relax": bool(spec.relax),
+            "jacobian": rates.jacobian(states) if states else sp.zeros(0, 0)}
 
 
 class _Where:

@@ -165,6 +165,25 @@ class FitSpec:
     initial_state: dict[str, str] = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class AdmissibleSpec:
+    """Where a law is physical (law ``[admissible]``).
+
+    bounds: parameter -> (lo, hi), closed, either end may be infinite (``inf`` in TOML);
+    conditions: :class:`Condition` on the parameters alone (``tree > 0`` holds);
+    relax: the law's own dynamics must relax (every eigenvalue of the Jacobian of its rates
+    with respect to its states negative at the operating point).
+    """
+
+    bounds: dict[str, tuple[float, float]] = field(default_factory=dict)
+    conditions: tuple[Condition, ...] = ()
+    relax: bool = False
+
+    @property
+    def declared(self) -> bool:
+        return bool(self.bounds or self.conditions or self.relax)
+
+
 SIMILARITY_DIMENSIONS = ("quantity", "time")
 FIT_STRATEGIES = ("auto", "equation-error", "algebraic", "output-error")
 INITIAL_STATES = ("steady", "free")
@@ -207,6 +226,7 @@ class LawSpec:
     similarity: Similarity | None = None
     fit: FitSpec = field(default_factory=FitSpec)
     bands: tuple[str, ...] = ()
+    admissible: AdmissibleSpec = field(default_factory=AdmissibleSpec)
 
     @property
     def coefficient_symbol(self) -> str | None:
@@ -577,7 +597,7 @@ def read_law(path: Path) -> LawSpec:
     """Read and check a friction-law file (see module doc)."""
     file = ModelFile(path, read_toml(path))
     file.unknown_keys(file.doc, {"law", "parameters", "definitions", "states", "measured", "validity", "similarity",
-                                 "fit", "uncertainty"}, "")
+                                 "fit", "uncertainty", "admissible"}, "")
     head = file.table("law", required=True)
     file.unknown_keys(head, {"name", "title", "description", "reference", "inputs", "coefficient"}, "law")
     name = file.ident(file.text(head, "name", "law"), "law.name", ascii_only=True)
@@ -612,7 +632,9 @@ def read_law(path: Path) -> LawSpec:
     similarity = _similarity(file, law)
     fit = _fit(file, law)
     bands = _bands(file, law)
-    return LawSpec(**{**law.__dict__, "similarity": similarity, "fit": fit, "bands": bands})
+    admissible = _admissible(file, law)
+    return LawSpec(**{**law.__dict__, "similarity": similarity, "fit": fit, "bands": bands,
+                      "admissible": admissible})
 
 
 def _similarity(file: ModelFile, law: LawSpec) -> Similarity | None:
@@ -673,6 +695,47 @@ def _fit(file: ModelFile, law: LawSpec) -> FitSpec:
             raise file.fail(where, f"expected one of {', '.join(INITIAL_STATES)}, got {mode!r}")
         initial[sname] = mode
     return FitSpec(fixed, shared, bounds, strategy, initial)
+
+
+def _admissible(file: ModelFile, law: LawSpec) -> AdmissibleSpec:
+    """``[admissible]``: ``bounds = {p = [lo, hi]}`` (``inf`` allowed, the default inside),
+    ``[[admissible.conditions]]`` on the parameters (``condition``, ``reason``) and
+    ``relax = true`` (the law's own dynamics relax; needs states)."""
+    table = file.table("admissible")
+    if not table:
+        return AdmissibleSpec()
+    file.unknown_keys(table, {"bounds", "conditions", "relax", "description"}, "admissible")
+    params = list(law.parameters)
+    bounds = {}
+    for pname, value, where in file.parameter_entries("admissible.bounds", params):
+        if not isinstance(value, list) or len(value) != 2 or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and not math.isnan(v) for v in value):
+            raise file.fail(where, "expected [lo, hi] (numbers; inf or -inf for an open end)")
+        lo, hi = float(value[0]), float(value[1])
+        if not lo < hi:
+            raise file.fail(where, f"lower bound {lo:g} is not below the upper bound {hi:g}")
+        if not lo <= law.parameters[pname].default <= hi:
+            raise file.fail(where, f"the default {law.parameters[pname].default:g} lies outside [{lo:g}, {hi:g}]")
+        bounds[pname] = (lo, hi)
+    entries = table.get("conditions", [])
+    if not isinstance(entries, list):
+        raise file.fail("admissible.conditions", "expected an array of tables [[admissible.conditions]]")
+    conditions = []
+    for index, entry in enumerate(entries):
+        where = f"admissible.conditions[{index}]"
+        if not isinstance(entry, dict):
+            raise file.fail(where, "expected a table {condition = ..., reason = ...}")
+        file.unknown_keys(entry, {"condition", "reason"}, where)
+        text = file.text(entry, "condition", where)
+        tree = expressions.parse_condition(text, source=file.source, key=f"{where}.condition", names=set(params))
+        reason = file.text(entry, "reason", where, required=False, default=f"violates {text}")
+        conditions.append(Condition(text, tree, reason, file.source))
+    relax = table.get("relax", False)
+    if not isinstance(relax, bool):
+        raise file.fail("admissible.relax", f"expected true or false, got {relax!r}")
+    if relax and not law.states:
+        raise file.fail("admissible.relax", "the law has no states: there are no own dynamics to relax")
+    return AdmissibleSpec(bounds, tuple(conditions), relax)
 
 
 def _bands(file: ModelFile, law: LawSpec) -> tuple[str, ...]:

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import bootstrap, cdf, fuzzy
+from . import adequacy, bootstrap, cdf, fuzzy
 from .executor import Executor, chunks
 from .progress import Stages
 from .. import registry
@@ -100,6 +100,7 @@ class ModelStudy:
     source: str = ""
     bands: tuple = ()                 # the law's band outputs, in order
     law_states: int | None = None     # number of friction-law states
+    law_inputs: int = 0               # number of friction-law inputs (contact quantities)
     output_units: dict = field(default_factory=dict)  # band output -> unit
     scale: np.ndarray | None = None   # (n,) tribometer -> model scale factor per application
     columns: dict = field(default_factory=dict)       # extra applications.csv column -> (n,)
@@ -163,6 +164,11 @@ class _EvaluatorStep:
     def describe(self) -> str:
         return str(getattr(registry.evaluator(self.name, self.backend), "backend", self.backend))
 
+    @property
+    def evaluator(self):
+        """The model's evaluator (its ``state_matrix`` gives the law's own block)."""
+        return registry.evaluator(self.name, self.backend)
+
 
 def _stability_step(name: str, opts: StudyOptions, executor: Executor, stages: Stages):
     """How the analysis evaluates max Re for a model: its evaluator, or for a matrix (FE)
@@ -211,6 +217,7 @@ def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s, step) -
             # the model's own reason first: it is the kind the one-line summary counts
             records[i].reason = f"{why} (invalid steady state)" if why else "max Re not finite"
         values[invalid] = np.nan
+    nominal = _mark_unstable_laws(name, records, nominal, values, raw, scale, grid.peak, names, step)
     corner_lo, corner_hi = grid.corner_envelope(values)
     with np.errstate(invalid="ignore"):
         lower = np.fmin(corner_lo[0], nominal)
@@ -226,8 +233,41 @@ def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s, step) -
     units = {k: model.parameter_info[k].unit for k in names if k in model.parameter_info}
     return ModelStudy(name, label_of(model), law.name, names, units, records, grid, values,
                       nominal, lower, upper, params_model, bands=tuple(law.bands), law_states=len(law.states),
+                      law_inputs=len(law.inputs),
                       output_units={k: law.units.get(k, "") for k in law.bands}, scale=scale,
                       fe=step if hasattr(step, "summary") else None)
+
+
+def _mark_unstable_laws(name, records, nominal, values, raw, scale, peak, names, step) -> np.ndarray:
+    """An application whose fitted law is itself unstable at the model's operating point
+    (an eigenvalue of the law's own block of the state matrix, d(rates)/d(states), with a
+    non-negative real part) is ``inadmissible``, never counted as brake squeal: its max Re
+    is left out (NaN). Laws without states, and stability steps without a state matrix
+    (matrix models), are not checked here (their fits are checked at the tribometer's
+    operating point). Returns the nominal max Re with those applications NaN."""
+    law = law_of(registry.model(name))
+    n_law = len(law.states)
+    check = np.flatnonzero(np.isfinite(nominal))
+    state_matrix = getattr(getattr(step, "evaluator", None), "state_matrix", None)
+    if not n_law or not check.size or state_matrix is None:
+        return nominal
+    params = _model_units(name, {k: raw[check][:, peak, j] for j, k in enumerate(names)}, scale[check])
+    with np.errstate(all="ignore"):
+        A = np.asarray(state_matrix(params), dtype=np.float64)
+    block = A[:, -n_law:, -n_law:]
+    finite = np.all(np.isfinite(block), axis=(1, 2))
+    lam = np.full(check.size, np.nan)
+    if finite.any():
+        lam[finite] = np.linalg.eigvals(block[finite]).real.max(axis=1)
+    unstable = finite & ~(lam < 0)
+    for i, value, m in zip(check[unstable], lam[unstable], nominal[check[unstable]]):
+        records[i].status = "inadmissible"
+        records[i].reason = (f"the fitted law itself is unstable at the model's operating point (its own dynamics "
+                             f"grow at {value:+.3g} 1/s; max Re {m:+.3g} 1/s): not brake squeal")
+    out = nominal.copy()
+    out[check[unstable]] = np.nan
+    values[check[unstable]] = np.nan
+    return out
 
 
 def _mark_without_scale(records: list[AppRecord], scale: np.ndarray) -> None:
@@ -269,15 +309,19 @@ def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | No
     for r, v in zip(ms.records, valid):
         if not v:
             reasons[r.reason] = reasons.get(r.reason, 0) + 1
+    fit = adequacy.verdict(ms.records, valid, ms.label, bool(ms.n_law_states() or ms.law_inputs))
+    determined = fit["p_stable_determined"]
     return {
         "label": ms.label,
         "friction_law": ms.law,
+        "adequacy": fit,
         "friction_law_states": ms.n_law_states(),
         "bands": list(ms.band_names()),
         "strategies": strategies,
         "p_stable": {"nominal": cdf.p_stable(ms.nominal), "min": cdf.p_stable(ms.upper),
-                     "max": cdf.p_stable(ms.lower),
-                     "method": "alpha = 1: fitted law; alpha = 0: corners of the band (and the fitted law)"},
+                     "max": cdf.p_stable(ms.lower), "determined": determined,
+                     "method": "alpha = 1: fitted law; alpha = 0: corners of the band (and the fitted law)"
+                               + ("" if determined else "; NOT DETERMINED: " + fit["sentence"])},
         "n_applications": int(valid.sum()),
         "n_failed": n_fail,
         "failure_reasons": reasons,
@@ -413,6 +457,11 @@ def _headline(summaries: dict, decomposition: dict | None = None) -> str:
     name = max(summaries, key=lambda k: summaries[k]["friction_law_states"])
     r = summaries[name]
     p, ci = r["p_stable"], r["bootstrap"]["nominal"]
+    warning = " ".join(s["adequacy"]["sentence"] for s in summaries.values()
+                       if s.get("adequacy", {}).get("sentence"))
+    if not p.get("determined", True):
+        return warning or (f"With the {r['label']} friction law P(stable) is not determined "
+                           f"({r['n_applications']} usable applications).")
     text = (f"With the {r['label']} friction law, {100 * p['nominal']:.1f} % of the procedure's "
             f"{r['n_applications']} usable applications give a stable brake model "
             f"({100 * (1 - p['nominal']):.1f} % a self-excited, potentially squealing one) at the model's one "
@@ -428,7 +477,7 @@ def _headline(summaries: dict, decomposition: dict | None = None) -> str:
              f"{100 * p['max']:.1f} %; the finite, serially correlated sequence of applications gives a "
              f"{100 * r['bootstrap']['level']:.0f} % confidence interval of "
              f"{100 * ci['lo']:.1f} … {100 * ci['hi']:.1f} % ({r['bootstrap']['method']} bootstrap).")
-    return text
+    return (warning + " " + text).strip() if warning else text
 
 
 def _operating_point(choice: str, scales: dict) -> dict:
@@ -596,11 +645,14 @@ def _with_shared_values(law, apps, options: StudyOptions):
 
 
 def _require_usable(studies: dict, path) -> None:
+    """Stop (one line) when no model has a usable application; a model without any is
+    reported as not determined beside the others."""
     from ..data.reasons import no_usable
 
-    for n, ms in studies.items():
-        if not np.isfinite(ms.nominal).any():
-            raise no_usable(len(ms.records), [r.reason for r in ms.records], source=str(path), prefix=f"{n}: ")
+    if any(np.isfinite(ms.nominal).any() for ms in studies.values()):
+        return
+    n, ms = next(iter(studies.items()))
+    raise no_usable(len(ms.records), [r.reason for r in ms.records], source=str(path), prefix=f"{n}: ")
 
 
 def _mean_cof(apps, by_model: dict) -> np.ndarray:

@@ -45,6 +45,7 @@ class AppRecord:
     strategy: str = ""
     covariance: np.ndarray | None = None
     refitter: object = None
+    adequacy: dict = field(default_factory=dict)   # the fit's adequacy_* statistics (identify.adequacy)
 
 
 def law_of(model):
@@ -72,6 +73,7 @@ def band_record(model: str, estimator, alphas) -> AppRecord:
     rec = AppRecord(model, int(fit.application), fit.status, fit.reason, coulomb=dict(fit.coulomb),
                     strategy=fit.strategy, covariance=fit.covariance)
     rec.params = {k: float(v) for k, v in fit.params.items()}
+    rec.adequacy = {k: float(v) for k, v in fit.diagnostics.items() if k.startswith("adequacy_")}
     if fit.status != "ok":
         rec.reason = rec.reason or "identification failed"
         return rec

@@ -1,0 +1,63 @@
+"""Does the fitted law describe one application? Explained variance and a residual check.
+
+For every compared output of a fitted law, over the application's observed samples:
+
+* ``adequacy_r2_<output>``: explained variance of the simulated law over the (TV-smoothed)
+  measurement, ``1 - sum((m_s - h)^2) / sum((m_s - mean(m_s))^2)`` — what share of the
+  output's variation within the application the law reproduces;
+* ``adequacy_structured_<output>``: the share of the residual ``raw - h`` that is not
+  sensor noise, ``1 - sum((raw - m_s)^2) / sum((raw - h)^2)`` (0: the residual is as
+  small as the noise; near 1: the residual is a systematic departure);
+* ``adequacy_runs_<output>``: a runs test of the residual relative to its expected
+  correlation: the number of sign runs of ``raw - h`` over the number of sign runs of
+  the noise ``raw - m_s`` (about 1 when the residual is noise; far below 1 when it is
+  structured: long stretches of one sign).
+
+``m_s`` is the smoothed measurement and ``h`` the simulated law as the fit's trace holds
+them (interpolated onto the sample times), ``raw`` the measured column. Nothing here
+knows a particular law.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+PREFIX = "adequacy_"
+STATISTICS = ("r2", "structured", "runs")
+
+
+def _runs(x: np.ndarray) -> int:
+    """Number of runs of one sign in ``x`` about its median (zeros dropped)."""
+    s = np.sign(x - np.median(x))
+    s = s[s != 0]
+    return int(1 + np.count_nonzero(s[1:] != s[:-1])) if s.size else 0
+
+
+def statistics(trace: dict | None, raw: dict, time: np.ndarray) -> dict:
+    """``{adequacy_<stat>_<output>: value}`` from a fit's ``trace`` ({"time", "measured",
+    "simulated"}), the raw measured columns (output -> (n,)) and their sample times (n,)."""
+    out = {}
+    if not trace or len(trace.get("time", ())) < 3:
+        return out
+    t = np.asarray(trace["time"], dtype=np.float64)
+    inside = (time >= t[0]) & (time <= t[-1])
+    for name, y in raw.items():
+        if name not in trace["measured"] or name not in trace["simulated"]:
+            continue
+        y = np.asarray(y, dtype=np.float64)
+        seen = inside & np.isfinite(y)
+        if np.count_nonzero(seen) < 10:
+            continue
+        m = np.interp(time[seen], t, np.asarray(trace["measured"][name], dtype=np.float64))
+        h = np.interp(time[seen], t, np.asarray(trace["simulated"][name], dtype=np.float64))
+        if not (np.all(np.isfinite(m)) and np.all(np.isfinite(h))):
+            continue
+        yy = y[seen]
+        ss = float(np.sum((m - m.mean()) ** 2))
+        resid, noise = yy - h, yy - m
+        sr, sn = float(resid @ resid), float(noise @ noise)
+        out[f"{PREFIX}r2_{name}"] = float(1.0 - np.sum((m - h) ** 2) / ss) if ss > 0 else float("nan")
+        out[f"{PREFIX}structured_{name}"] = float(max(0.0, 1.0 - sn / sr)) if sr > 0 else 0.0
+        noise_runs = _runs(noise)
+        out[f"{PREFIX}runs_{name}"] = float(_runs(resid) / noise_runs) if noise_runs else float("nan")
+    return out

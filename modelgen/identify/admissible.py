@@ -1,0 +1,117 @@
+"""Where a fitted law is physical: the law file's ``[admissible]`` region.
+
+A law file declares parameter bounds, conditions on the parameters and whether the law's
+own dynamics must relax (``relax = true``: every eigenvalue of the Jacobian of its rates
+with respect to its states negative at the operating point). The Jacobian is derived
+symbolically from the law (``FrictionLaw.admissible["jacobian"]``); nothing here knows a
+particular law. :func:`violations` lists what a parameter set breaks, in words;
+:func:`law_eigenvalue` is the largest real part of the law's own eigenvalues.
+
+Everything is evaluated with functions lambdified once per process and law.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+_FUNCTIONS: dict = {}
+
+
+def _functions(law):
+    """``(conditions, jacobian, rates)`` numpy functions of the sympy law (cached)."""
+    import sympy as sp
+
+    key = (law.name, id(law))
+    if key not in _FUNCTIONS:
+        spec = law.admissible or {}
+        params = list(law.params)
+        args = params + list(law.inputs) + list(law.states)
+        conditions = [(reason, sp.lambdify(params, expr, modules="numpy"))
+                      for reason, expr in spec.get("conditions", [])]
+        jac = spec.get("jacobian")
+        jacobian = sp.lambdify(args, jac.tolist(), modules="numpy") if jac is not None and jac.rows else None
+        depends = bool(jac is not None and jac.rows and jac.free_symbols & set(law.states))
+        rates = sp.lambdify(args, list(law.rates), modules="numpy") if depends else None
+        _FUNCTIONS[key] = (conditions, jacobian, rates)
+    return _FUNCTIONS[key]
+
+
+def declared(law) -> bool:
+    """Whether the law declares an admissible region (bounds, conditions or relax)."""
+    spec = getattr(law, "admissible", None) or {}
+    return bool(spec.get("bounds") or spec.get("conditions") or spec.get("relax"))
+
+
+def _steady_states(law, p: list, u: list, start: np.ndarray, rates) -> np.ndarray:
+    """The law's steady state at the inputs ``u`` by Newton from ``start`` (the start itself
+    when Newton does not converge)."""
+    from scipy.optimize import root
+
+    def f(x):
+        return np.asarray(rates(*p, *u, *x), dtype=np.float64)
+
+    with np.errstate(all="ignore"):
+        sol = root(f, start, method="hybr")
+    return sol.x if sol.success and np.all(np.isfinite(sol.x)) else start
+
+
+def law_eigenvalue(law, params: dict, inputs: dict, states: dict | None = None) -> float:
+    """Largest real part (1/s) of the eigenvalues of d(rates)/d(states) at ``inputs`` (name ->
+    value) and the law's steady state there (started from ``states``, else 1); NaN for a law
+    without states or where it is not finite."""
+    _, jacobian, rates = _functions(law)
+    if jacobian is None:
+        return float("nan")
+    p = [float(params.get(str(s), np.nan)) for s in law.params]
+    u = [float(inputs.get(str(s), np.nan)) for s in law.inputs]
+    x = np.array([float((states or {}).get(str(s), 1.0)) for s in law.states])
+    if rates is not None:
+        x = _steady_states(law, p, u, x, rates)
+    with np.errstate(all="ignore"):
+        J = np.array(jacobian(*p, *u, *x), dtype=np.float64)
+    if not np.all(np.isfinite(J)):
+        return float("nan")
+    return float(np.max(np.linalg.eigvals(J).real))
+
+
+def violations(law, params: dict, inputs: dict | None = None, states: dict | None = None,
+               skip: tuple = ()) -> list[str]:
+    """What ``params`` (name -> value, the law's units) break of the law's admissible region,
+    one phrase each (empty: admissible). ``inputs``: the operating point of the relax
+    check (name -> value); ``skip``: parameters not checked (held fixed)."""
+    spec = getattr(law, "admissible", None) or {}
+    out = []
+    for name, (lo, hi) in spec.get("bounds", {}).items():
+        value = float(params.get(name, np.nan))
+        if name in skip or not math.isfinite(value):
+            continue
+        if value < lo:
+            out.append(f"{name} = {value:.4g} < {lo:g}")
+        elif value > hi:
+            out.append(f"{name} = {value:.4g} > {hi:g}")
+    conditions, _, _ = _functions(law)
+    values = [float(params.get(str(s), np.nan)) for s in law.params]
+    for reason, fn in conditions:
+        with np.errstate(all="ignore"):
+            ok = float(fn(*values)) > 0
+        if not ok:
+            out.append(reason)
+    if spec.get("relax") and inputs is not None:
+        lam = law_eigenvalue(law, params, inputs, states)
+        if not lam < 0:
+            out.append(f"the law's own dynamics do not relax (largest eigenvalue of its state Jacobian "
+                       f"{lam:+.3g} 1/s at the mean inputs)")
+    return out
+
+
+def project(law, params: dict) -> dict:
+    """A start inside the bounds: parameters outside them replaced by their defaults."""
+    spec = getattr(law, "admissible", None) or {}
+    out = dict(params)
+    for name, (lo, hi) in spec.get("bounds", {}).items():
+        value = out.get(name, np.nan)
+        if not (math.isfinite(value) and lo <= value <= hi):
+            out[name] = law.defaults.get(name, value)
+    return out

@@ -1,0 +1,96 @@
+"""Does a law describe the procedure? The per-procedure adequacy verdict of one model.
+
+From every application's record (status, and the residual statistics of
+:mod:`modelgen.identify.adequacy`) the verdict is ``adequate`` unless
+
+* most applications the law was fitted to are rejected (non-identifiable, inadmissible,
+  failed, an unstable law, an invalid steady state): fewer than ``MIN_USABLE_SHARE`` of
+  them are usable — then P(stable) rests on a minority and is *not determined*;
+* the residuals are structured: over the applications with finite fitted parameters the
+  median share of the residual that is not sensor noise exceeds ``MAX_STRUCTURED`` for
+  an output while the law explains less than ``STRUCTURED_R2`` of its variation (a
+  systematic residual that is small against the output's variation is identification
+  error of a law that describes the data: with little sensor noise any residual is
+  "systematic"); laws with states or inputs only (a constant coefficient has nothing to
+  test: its within-application variation is its model-error band);
+* the law explains little: the median explained variance of an output is below
+  ``MIN_R2`` (laws with states or inputs).
+
+Thresholds were chosen on the shipped generator, whose truth is the Ostermeyer law with
+its unmodelled patch dynamics on (default procedure, 458 usable applications: median
+structured share 0.40 for mu and 0.03 for T_p, median explained variance 0.99 and 1.00),
+and checked on a rig file whose friction follows another law (``benchmarks/nonlaw_rig.py``:
+median structured share 0.74 / 0.82, 0 of 20 applications admissible). See docs/study.md.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..identify.adequacy import PREFIX
+
+MIN_USABLE_SHARE = 0.5
+MAX_STRUCTURED = 0.6
+MIN_R2 = 0.5
+STRUCTURED_R2 = 0.9
+
+
+def _median(values) -> float:
+    v = np.asarray([x for x in values if x is not None and np.isfinite(x)], dtype=np.float64)
+    return float(np.median(v)) if v.size else float("nan")
+
+
+def verdict(records, usable: np.ndarray, label: str, dynamic: bool) -> dict:
+    """The adequacy entry of one model (summary.json ``results.MODEL.adequacy``).
+
+    records: the model's :class:`~.tasks.AppRecord` list; usable: bool (n,) the applications
+    that enter P(stable); dynamic: the law has states or inputs (its residuals are tested).
+    """
+    # the applications the law was fitted to (not those the reader or a worker failed)
+    fitted = [i for i, r in enumerate(records) if r.strategy or r.status != "failed"]
+    n_fitted = len(fitted)
+    n_usable = int(np.count_nonzero(usable[fitted])) if fitted else 0
+    rejected: dict[str, int] = {}
+    for i in fitted:
+        if not usable[i]:
+            rejected[records[i].status] = rejected.get(records[i].status, 0) + 1
+    share = n_usable / n_fitted if n_fitted else float("nan")
+    with_stats = [r for r in records if any(k.startswith(PREFIX) for k in r.adequacy)]
+    outputs = list(dict.fromkeys(k[len(PREFIX) + len("r2_"):] for r in with_stats for k in r.adequacy
+                                 if k.startswith(PREFIX + "r2_")))
+    medians = {stat: {o: _median(r.adequacy.get(f"{PREFIX}{stat}_{o}") for r in with_stats) for o in outputs}
+               for stat in ("r2", "structured", "runs")}
+    reasons = []
+    if not n_fitted or share < MIN_USABLE_SHARE:
+        kinds = ", ".join(f"{n} {status}" for status, n in sorted(rejected.items(), key=lambda kv: -kv[1]))
+        reasons.append(f"most applications are rejected ({n_fitted - n_usable} of {n_fitted}: "
+                       f"{kinds or 'none fitted'})")
+    if dynamic:
+        for o, value in medians["structured"].items():
+            r2 = medians["r2"].get(o, float("nan"))
+            if value > MAX_STRUCTURED and MIN_R2 <= r2 < STRUCTURED_R2:
+                reasons.append(f"its residuals of {o} are structured (median {100 * value:.0f} % of the residual is "
+                               f"systematic, not sensor noise; sign runs {medians['runs'][o]:.2f} of the noise's; "
+                               f"the law explains {100 * r2:.0f} % of the variation)")
+        for o, value in medians["r2"].items():
+            if value < MIN_R2:
+                reasons.append(f"it explains only {100 * value:.0f} % of the variation of {o} (median)")
+    adequate = not reasons
+    determined = bool(n_fitted) and share >= MIN_USABLE_SHARE
+    if adequate:
+        sentence = ""
+    else:
+        sentence = f"The {label} law does not describe these data: " + "; ".join(reasons) + "."
+        if not determined:
+            sentence += (f" Its P(stable) is not determined: {n_usable} of {n_fitted} applications are usable, "
+                         "a minority cannot stand for the procedure.")
+    return {"verdict": "adequate" if adequate else "not adequate", "reasons": reasons, "sentence": sentence,
+            "p_stable_determined": determined, "n_fitted": n_fitted, "n_usable": n_usable,
+            "usable_share": share, "rejected": rejected, "n_with_statistics": len(with_stats),
+            "median": medians, "residuals_tested": bool(dynamic),
+            "thresholds": {"min_usable_share": MIN_USABLE_SHARE, "max_structured": MAX_STRUCTURED,
+                           "min_r2": MIN_R2},
+            "method": "usable share of the fitted applications; per output the median over applications with "
+                      "finite parameters of the explained variance (R²) of the simulated law and of the "
+                      "systematic share of the residual 1 - |raw - smoothed|² / |raw - law|², with the sign "
+                      "runs of the residual over those of the noise"}

@@ -1,0 +1,155 @@
+"""Admissible laws (law ``[admissible]``), per-application adequacy and the procedure verdict.
+
+The negative control is a rig export written by ``benchmarks/nonlaw_rig.py`` (plain numpy,
+not the project's synthesiser): stop brakings whose coefficient relaxes towards a
+speed- and temperature-dependent level, heated by the friction power — not the
+Ostermeyer law.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import modelgen
+from modelgen.errors import ModelFileError
+from modelgen.identify import admissible
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _nonlaw_module():
+    spec = importlib.util.spec_from_file_location("nonlaw_rig", ROOT / "benchmarks" / "nonlaw_rig.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+LAW = """
+[law]
+name = "cubic"
+inputs = []
+coefficient = "mu"
+
+[parameters]
+kr = { default = 2.0, unit = "1/s", description = "linear relaxation rate" }
+cr = { default = 1.0, unit = "1/s", description = "cubic relaxation rate" }
+m0 = { default = 0.4, unit = "-", description = "steady coefficient" }
+
+[states.mu]
+unit = "-"
+description = "coefficient of friction"
+rate = "-kr*(mu - m0) - cr*(mu - m0)**3"
+
+[measured]
+mu = "mu"
+"""
+
+
+def _model(tmp_path, admissible_table: str):
+    (tmp_path / "cubic.toml").write_text(LAW + textwrap.dedent(admissible_table))
+    (tmp_path / "m.toml").write_text('[model]\nname = "m_cubic"\nmechanics = "hoffmann.toml"\n'
+                                     'friction = "cubic.toml"\n')
+    return modelgen.load_model(tmp_path / "m.toml")
+
+
+def test_every_shipped_law_declares_where_it_is_physical():
+    from modelgen.symbolic.spec import read_law
+
+    laws = {path.stem: read_law(path) for path in (ROOT / "modelgen" / "models").glob("*.toml")
+            if "\n[law]\n" in "\n" + path.read_text(encoding="utf-8")}
+    assert {"coulomb", "ostermeyer", "stribeck", "ratestate"} <= set(laws)
+    for name, law in laws.items():
+        assert law.admissible.bounds, name
+        assert law.admissible.relax == bool(law.states), name
+
+
+def test_the_relax_condition_is_derived_from_the_law_also_when_its_jacobian_depends_on_the_state(tmp_path):
+    law = _model(tmp_path, "[admissible]\nbounds = { cr = [0, inf] }\nrelax = true\n").law
+    # d(rate)/d(mu) = -kr - 3 cr (mu - m0)^2; at the steady state mu = m0 it is -kr
+    assert admissible.law_eigenvalue(law, {"kr": 2.0, "cr": 1.0, "m0": 0.4}, {}, {"mu": 0.9}) == pytest.approx(-2.0)
+    assert admissible.violations(law, {"kr": 2.0, "cr": 1.0, "m0": 0.4}, {}) == []
+    broken = admissible.violations(law, {"kr": -0.5, "cr": -1.0, "m0": 0.4}, {})
+    assert broken[0] == "cr = -1 < 0"
+    assert "do not relax" in broken[1] and "+0.5 1/s" in broken[1]
+
+
+@pytest.mark.parametrize("table, message", [
+    ("[admissible]\nbounds = { kr = [3, inf] }\n", "key 'admissible.bounds.kr': the default 2 lies outside [3, inf]"),
+    ("[admissible]\nbounds = { q = [0, 1] }\n", "key 'admissible.bounds.q': unknown parameter 'q'"),
+    ("[admissible]\nrelax = 1\n", "key 'admissible.relax': expected true or false"),
+    ("[admissible]\nsign = 1\n", "key 'admissible.sign': unknown key"),
+    ("[[admissible.conditions]]\ncondition = \"kr > x\"\n", "unknown name 'x'"),
+])
+def test_a_malformed_admissible_table_is_one_line_naming_the_key(tmp_path, table, message):
+    with pytest.raises(ModelFileError) as info:
+        _model(tmp_path, table)
+    assert message in str(info.value) and "\n" not in str(info.value)
+
+
+def test_a_condition_on_the_parameters_is_checked(tmp_path):
+    law = _model(tmp_path, '[[admissible.conditions]]\ncondition = "kr > cr"\nreason = "kr must exceed cr"\n').law
+    assert admissible.violations(law, {"kr": 2.0, "cr": 1.0, "m0": 0.4}) == []
+    assert admissible.violations(law, {"kr": 0.5, "cr": 1.0, "m0": 0.4}) == ["kr must exceed cr"]
+
+
+@pytest.fixture(scope="module")
+def nonlaw_study(tmp_path_factory):
+    from modelgen.uq.study import StudyOptions, run_study
+
+    module = _nonlaw_module()
+    path = tmp_path_factory.mktemp("nonlaw") / "rig.csv"
+    module.write(path, module.stop_brakings(8, seed=1))
+    options = StudyOptions(models=("hoffmann_coulomb", "hoffmann_ostermeyer"), n_boot=50, identification_draws=0,
+                           sweeps=False, extremes_check=False)
+    return run_study(path, options=options)
+
+
+def test_a_law_that_does_not_describe_the_data_is_never_ok_outside_its_region_and_says_so(nonlaw_study):
+    ms = nonlaw_study.models["hoffmann_ostermeyer"]
+    bounds = modelgen.load_model("hoffmann_ostermeyer").law.admissible["bounds"]
+    statuses = [r.status for r in ms.records]
+    assert "inadmissible" in statuses
+    for rec, value in zip(ms.records, ms.nominal):
+        if rec.status == "ok":
+            assert all(lo <= rec.params[p] <= hi for p, (lo, hi) in bounds.items())
+            assert abs(value) < 1.0
+        if rec.status == "inadmissible":
+            assert "admissible region" in rec.reason or "unstable" in rec.reason
+    r = nonlaw_study.summary["results"]["hoffmann_ostermeyer"]
+    assert r["adequacy"]["verdict"] == "not adequate"
+    assert r["p_stable"]["determined"] is False
+    assert "does not describe these data" in nonlaw_study.summary["headline"]
+    assert "not determined" in nonlaw_study.summary["headline"]
+    # the structured residuals are measured, not assumed: most of the residual is systematic
+    assert max(r["adequacy"]["median"]["structured"].values()) > 0.6
+
+
+def test_the_constant_law_beside_it_is_still_determined(nonlaw_study):
+    r = nonlaw_study.summary["results"]["hoffmann_coulomb"]
+    assert r["p_stable"]["determined"] is True and r["adequacy"]["verdict"] == "adequate"
+    assert r["adequacy"]["residuals_tested"] is False
+    assert np.isfinite(r["p_stable"]["nominal"])
+
+
+def test_on_the_laws_own_data_the_verdict_is_adequate():
+    from lawdata import law_procedure
+    from modelgen.identify.fit import fit_application, prepare
+    from modelgen.uq import adequacy as verdicts
+    from modelgen.uq.tasks import AppRecord
+
+    law = prepare(modelgen.load_model("hoffmann_ostermeyer").law)
+    apps, _ = law_procedure("hoffmann_ostermeyer", "stop", n_apps=4, seed=2, duration=10.0, speeds=(3.0, 8.0))
+    records = []
+    for app in apps:
+        fit = fit_application(app, law)
+        records.append(AppRecord("m", fit.application, fit.status, fit.reason, strategy=fit.strategy,
+                                 adequacy={k: v for k, v in fit.diagnostics.items() if k.startswith("adequacy_")}))
+    usable = np.array([r.status == "ok" for r in records])
+    result = verdicts.verdict(records, usable, "Ostermeyer", True)
+    assert result["verdict"] == "adequate", result["reasons"]
+    assert all(v > 0.9 for v in result["median"]["r2"].values())
