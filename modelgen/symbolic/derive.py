@@ -436,7 +436,9 @@ def _derive(spec: ModelSpec) -> SymbolicModel:
     else:
         equilibrium = None
         chain = []
-        guess = _linear_guess(residual, eq_syms)
+        guess = _default_guess(spec, where, residual, eq_syms, at_defaults, len(coords) + len(algebraic),
+                               _frictionless(mech, mech_expr, contact, positive, back, placeholder, at_rest, to_eq),
+                               fstates)
     validity = conditions + extra
 
     M, D, K = _mad_matrices(masses, forces_a, residuals_a, rates_a, coords, velocities, algebraic, fstates)
@@ -811,6 +813,32 @@ def _choose_branch(solutions, defaults, conditions, to_eq, equations, spec, coor
     if len(scored) > 1:
         why += "; several are valid there: the one closest to the unloaded position is used"
     return scored[0][1], why
+
+
+def _frictionless(mech, mech_expr, contact, positive, back, placeholder, at_rest, to_eq) -> sp.Matrix:
+    """The mechanics' steady-state rows (forces, then algebraic residuals) with the friction
+    coefficient set to zero, in the steady-state symbols."""
+    values = {**contact, **positive}
+    rows = [mech_expr(c.force, values) for c in mech.coordinates] + \
+           [mech_expr(a.residual, values) for a in mech.algebraic]
+    return sp.Matrix([r.subs(placeholder, 0).subs(back).subs(at_rest).subs(to_eq) for r in rows])
+
+
+def _default_guess(spec, where, residual, eq_syms, at_defaults, n_mechanics, frictionless, fstates) -> dict:
+    """Newton's start for every parameter set: the residual's linearisation at zero where
+    Newton converges from it at the defaults, else the steady state at the defaults found
+    from the model's operating point (:mod:`.steady_start`). A model whose steady state is
+    not finite at its defaults is refused here, at load, naming the law's rate (or
+    coefficient)."""
+    from .steady_start import default_steady_state
+
+    linear = _linear_guess(residual, eq_syms)
+    found, why, from_linear = default_steady_state(residual, eq_syms, at_defaults, linear, n_mechanics,
+                                                   frictionless)
+    if found is None:
+        key = where.of(fstates[0]) if fstates else (where.law, "law.coefficient")
+        raise _fail(key, why)
+    return linear if from_linear else {symbol: sp.Float(value) for symbol, value in found.items()}
 
 
 def _linear_guess(residual: sp.Matrix, unknowns) -> dict:

@@ -1,0 +1,112 @@
+"""Where the numeric steady-state search starts: where the law is defined.
+
+A model without a closed-form steady state is solved by Newton iteration per parameter
+set (:mod:`modelgen.reference`, the generated evaluators), started from a guess that is an
+expression of the parameters. The former guess linearised the residual at all zeros —
+where a law with ``log(F_n)`` or ``F_n**0.5`` is not defined (``F_n = 0``), so Newton
+never started. Here the steady state at the **default parameters** is found once, while
+the model is derived, and serves as the guess:
+
+1. the residual linearised at zero, when it is finite there and Newton converges from it
+   (the former guess, kept for the laws it served);
+2. otherwise by stages from the model's operating point: the mechanics without friction
+   (the coefficient set to 0; defined at rest) give the coordinates and algebraic
+   coordinates, hence the contact quantities; the law's rates solved for its states at
+   those inputs (from a few starts); then Newton on the whole residual from there.
+
+When neither gives a finite, converged steady state at the defaults, the model is
+refused at load (:func:`default_steady_state` returns the reason).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import sympy as sp
+
+TOLERANCE = 1e-9
+STATE_STARTS = (1.0, 0.5, 0.1, 10.0, 0.0)
+
+
+def _functions(rows, unknowns):
+    f = sp.lambdify(unknowns, list(rows), modules="numpy")
+    J = sp.lambdify(unknowns, sp.Matrix(rows).jacobian(unknowns).tolist(), modules="numpy")
+    return (lambda x: _real(f(*x)).ravel(), lambda x: _real(J(*x)).reshape(len(rows), len(unknowns)))
+
+
+def _real(values) -> np.ndarray:
+    """float64 array; NaN where a value is complex (a law evaluated outside its domain)."""
+    z = np.asarray(values, dtype=np.complex128)
+    out = z.real.copy()
+    out[np.abs(z.imag) > 1e-12 * np.maximum(1.0, np.abs(z.real))] = np.nan
+    return out
+
+
+def _newton(rows, unknowns, start) -> np.ndarray | None:
+    """Damped Newton on ``rows`` (numbers and ``unknowns`` only) from ``start``; None when it
+    does not converge to a finite root."""
+    if not unknowns:
+        return np.empty(0)
+    f, J = _functions(rows, unknowns)
+    x = np.asarray(start, dtype=np.float64).copy()
+    with np.errstate(all="ignore"):
+        r = f(x)
+        if not np.all(np.isfinite(r)):
+            return None
+        scale = 1.0 + np.max(np.abs(x))
+        for _ in range(100):
+            if np.max(np.abs(r)) <= TOLERANCE * scale:
+                return x
+            jac = J(x)
+            if not np.all(np.isfinite(jac)):
+                return None
+            step = np.linalg.lstsq(jac, -r, rcond=None)[0]
+            t = 1.0
+            for _ in range(30):
+                trial = x + t * step
+                r_trial = f(trial)
+                if np.all(np.isfinite(r_trial)) and np.max(np.abs(r_trial)) < np.max(np.abs(r)):
+                    break
+                t /= 2
+            else:
+                return None
+            x, r = trial, r_trial
+            scale = 1.0 + np.max(np.abs(x))
+    return x if np.max(np.abs(r)) <= TOLERANCE * scale else None
+
+
+def default_steady_state(residual: sp.Matrix, unknowns, defaults: dict, linear_guess: dict, n_mechanics: int,
+                         frictionless: sp.Matrix) -> tuple[dict | None, str, bool]:
+    """``(steady state at the defaults {unknown: float}, "", from_linear_guess)``, or
+    ``(None, why, False)``; ``from_linear_guess``: Newton converged from the linearisation at zero.
+
+    residual: the steady-state residual (rows: coordinates, algebraic coordinates, law
+    states) in the parameters and ``unknowns`` (the same order); defaults: parameter symbol
+    -> value; linear_guess: the residual's linearisation at zero (unknown -> expression);
+    n_mechanics: how many unknowns (and rows) are coordinates and algebraic coordinates;
+    frictionless: the mechanics rows with the friction coefficient set to zero.
+    """
+    unknowns = list(unknowns)
+    at = residual.xreplace(defaults)
+    start = [sp.sympify(linear_guess.get(u, 0)).xreplace(defaults) for u in unknowns]
+    try:
+        start = np.array([complex(sp.N(v)).real if not sp.sympify(v).free_symbols else np.nan for v in start])
+    except (TypeError, ValueError):
+        start = np.full(len(unknowns), np.nan)
+    if np.all(np.isfinite(start)):
+        x = _newton(at, unknowns, start)
+        if x is not None:
+            return dict(zip(unknowns, x)), "", True
+    mech, law = unknowns[:n_mechanics], unknowns[n_mechanics:]
+    rest = _newton(frictionless.xreplace(defaults), mech, np.zeros(len(mech)))
+    if rest is None:
+        return None, "the mechanics without friction have no steady state at the default parameters", False
+    law_rows = at[n_mechanics:, :].xreplace(dict(zip(mech, rest)))
+    for value in STATE_STARTS:
+        states = _newton(law_rows, law, np.full(len(law), value))
+        if states is None:
+            continue
+        x = _newton(at, unknowns, np.concatenate([rest, states]))
+        if x is not None:
+            return dict(zip(unknowns, x)), "", False
+    return None, ("the steady state is not finite at the default parameters (Newton from the mechanics at rest "
+                  "and the law's states there does not converge to a finite value)"), False

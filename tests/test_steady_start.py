@@ -1,0 +1,68 @@
+"""Steady states start where the law is defined; a law not finite at its defaults is refused at load.
+
+A law with ``log(F_n)`` — written from docs/model-files.md alone — has no closed-form steady
+state in the minimal model, and at all zeros (the former Newton start) ``F_n = 0``.
+"""
+
+from __future__ import annotations
+
+
+import numpy as np
+import pytest
+
+import modelgen
+from modelgen.cli import main
+from modelgen.errors import ModelFileError
+
+LAW = """
+[law]
+name = "loglaw"
+inputs = ["F_n"]
+coefficient = "mu"
+
+[parameters]
+alpha = {{ default = 2.0, unit = "1/s", description = "relaxation rate" }}
+mu0 = {{ default = 0.4, unit = "-", description = "coefficient at the reference load" }}
+cl = {{ default = 0.02, unit = "-", description = "load sensitivity" }}
+F_ref = {{ default = {f_ref}, unit = "N", description = "reference load" }}
+
+[states.mu]
+unit = "-"
+description = "coefficient of friction"
+rate = "-alpha*(mu - mu0 - cl*log(F_n/F_ref - {offset}))"
+
+[measured]
+mu = "mu"
+"""
+
+
+def _write(folder, f_ref=5.0, offset=0.0):
+    (folder / "loglaw.toml").write_text(LAW.format(f_ref=f_ref, offset=offset))
+    (folder / "m.toml").write_text('[model]\nname = "hoffmann_loglaw"\nmechanics = "hoffmann.toml"\n'
+                                   'friction = "loglaw.toml"\n')
+    return folder / "m.toml"
+
+
+def test_a_log_law_finite_at_its_defaults_works(tmp_path):
+    model = modelgen.load_model(_write(tmp_path))
+    sym = model.symbolic
+    assert sym.equilibrium is None                       # solved by Newton
+    params = {"cl": np.array([0.01, 0.05, 0.1]), "k2": np.array([15.0, 18.0, 25.0])}
+    ev = model.evaluator("reference")
+    eq = ev.equilibrium(params)
+    # independent check of the law at the steady state: mu = mu0 + cl*log(F_n/F_ref), F_n = -k2*x2
+    F_n = -params["k2"] * eq["x2"]
+    assert np.allclose(eq["mu"], 0.4 + params["cl"] * np.log(F_n / 5.0), rtol=0, atol=1e-10)
+    assert np.all(F_n > 0)
+    assert np.all(np.isfinite(ev.max_real(params)))
+    assert np.allclose(model.evaluator().max_real(params), ev.max_real(params), rtol=1e-8, atol=1e-10)
+
+
+def test_a_law_not_finite_at_its_defaults_is_refused_at_load_in_one_line(tmp_path):
+    path = _write(tmp_path, offset=2.0)        # log(9.81/5 - 2) < 0 at the defaults
+    with pytest.raises(ModelFileError) as info:
+        modelgen.load_model(path).evaluator("reference")  # derived and checked at load
+    text = str(info.value)
+    assert "loglaw.toml: key 'states.mu.rate': the steady state is not finite at the default parameters" in text
+    assert "\n" not in text
+    assert main(["docs", str(path), "--out", str(tmp_path / "docs")]) == 2
