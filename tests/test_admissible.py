@@ -153,3 +153,23 @@ def test_on_the_laws_own_data_the_verdict_is_adequate():
     result = verdicts.verdict(records, usable, "Ostermeyer", True)
     assert result["verdict"] == "adequate", result["reasons"]
     assert all(v > 0.9 for v in result["median"]["r2"].values())
+
+
+def test_an_application_whose_fitted_law_is_itself_unstable_is_never_counted_as_squeal():
+    from modelgen.uq import study
+    from modelgen.uq.tasks import AppRecord
+
+    names = ("alpha", "beta", "gamma", "delta", "epsilon", "T0")
+    good = [0.1, 10.0, 0.0736, 0.5, 10.0, 20.0]
+    growing = [-0.1, 10.0, 0.0736, 0.5, 10.0, 20.0]      # mu' grows on its own: -alpha (beta + |r|) > 0
+    raw = np.array([[good], [growing]])                   # (n, P = 1, n_params), model units (s = 1)
+    records = [AppRecord("hoffmann_ostermeyer", i + 1, "ok", "") for i in range(2)]
+    step = study._EvaluatorStep("hoffmann_ostermeyer", "auto")
+    params = {k: raw[:, 0, j] for j, k in enumerate(names)}
+    nominal = step.max_real(params)
+    assert np.all(np.isfinite(nominal)) and nominal[1] > 0   # the model would call it unstable ("squeal")
+    values = nominal[:, None].copy()
+    out = study._mark_unstable_laws("hoffmann_ostermeyer", records, nominal, values, raw, np.ones(2), 0, names, step)
+    assert records[0].status == "ok" and out[0] == nominal[0]
+    assert records[1].status == "inadmissible" and np.isnan(out[1]) and np.isnan(values[1, 0])
+    assert "the fitted law itself is unstable" in records[1].reason and "not brake squeal" in records[1].reason

@@ -652,7 +652,11 @@ def _require_usable(studies: dict, path) -> None:
     if any(np.isfinite(ms.nominal).any() for ms in studies.values()):
         return
     n, ms = next(iter(studies.items()))
-    raise no_usable(len(ms.records), [r.reason for r in ms.records], source=str(path), prefix=f"{n}: ")
+    outside = sum(r.status == "inadmissible" for r in ms.records)
+    suffix = (f"; {outside} fitted outside the law's admissible region: the {ms.label} law does not describe "
+              "these data" if outside else "")
+    raise no_usable(len(ms.records), [r.reason for r in ms.records], source=str(path), prefix=f"{n}: ",
+                    suffix=suffix)
 
 
 def _mean_cof(apps, by_model: dict) -> np.ndarray:
