@@ -23,9 +23,10 @@ def _functions(law):
     """``(conditions, jacobian, rates)`` numpy functions of the sympy law (cached)."""
     import sympy as sp
 
-    key = (law.name, id(law))
+    spec = law.admissible or {}
+    key = (law.name, tuple(str(p) for p in law.params), str(law.rates), str(spec.get("jacobian")),
+           tuple((reason, str(expr)) for reason, expr in spec.get("conditions", [])))
     if key not in _FUNCTIONS:
-        spec = law.admissible or {}
         params = list(law.params)
         args = params + list(law.inputs) + list(law.states)
         conditions = [(reason, sp.lambdify(params, expr, modules="numpy"))
