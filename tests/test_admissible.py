@@ -50,11 +50,13 @@ mu = "mu"
 """
 
 
-def _model(tmp_path, admissible_table: str):
+def _law(tmp_path, admissible_table: str):
+    """The sympy law of a law file alone (no mechanics to derive)."""
+    from modelgen.symbolic.derive import friction_law
+    from modelgen.symbolic.spec import read_law
+
     (tmp_path / "cubic.toml").write_text(LAW + textwrap.dedent(admissible_table))
-    (tmp_path / "m.toml").write_text('[model]\nname = "m_cubic"\nmechanics = "hoffmann.toml"\n'
-                                     'friction = "cubic.toml"\n')
-    return modelgen.load_model(tmp_path / "m.toml")
+    return friction_law(read_law(tmp_path / "cubic.toml"))[0]
 
 
 def test_every_shipped_law_declares_where_it_is_physical():
@@ -69,7 +71,7 @@ def test_every_shipped_law_declares_where_it_is_physical():
 
 
 def test_the_relax_condition_is_derived_from_the_law_also_when_its_jacobian_depends_on_the_state(tmp_path):
-    law = _model(tmp_path, "[admissible]\nbounds = { cr = [0, inf] }\nrelax = true\n").law
+    law = _law(tmp_path, "[admissible]\nbounds = { cr = [0, inf] }\nrelax = true\n")
     # d(rate)/d(mu) = -kr - 3 cr (mu - m0)^2; at the steady state mu = m0 it is -kr
     assert admissible.law_eigenvalue(law, {"kr": 2.0, "cr": 1.0, "m0": 0.4}, {}, {"mu": 0.9}) == pytest.approx(-2.0)
     assert admissible.violations(law, {"kr": 2.0, "cr": 1.0, "m0": 0.4}, {}) == []
@@ -87,12 +89,12 @@ def test_the_relax_condition_is_derived_from_the_law_also_when_its_jacobian_depe
 ])
 def test_a_malformed_admissible_table_is_one_line_naming_the_key(tmp_path, table, message):
     with pytest.raises(ModelFileError) as info:
-        _model(tmp_path, table)
+        _law(tmp_path, table)
     assert message in str(info.value) and "\n" not in str(info.value)
 
 
 def test_a_condition_on_the_parameters_is_checked(tmp_path):
-    law = _model(tmp_path, '[[admissible.conditions]]\ncondition = "kr > cr"\nreason = "kr must exceed cr"\n').law
+    law = _law(tmp_path, '[[admissible.conditions]]\ncondition = "kr > cr"\nreason = "kr must exceed cr"\n')
     assert admissible.violations(law, {"kr": 2.0, "cr": 1.0, "m0": 0.4}) == []
     assert admissible.violations(law, {"kr": 0.5, "cr": 1.0, "m0": 0.4}) == ["kr must exceed cr"]
 

@@ -55,7 +55,7 @@ def test_a_log_law_finite_at_its_defaults_works(tmp_path):
     assert np.allclose(eq["mu"], 0.4 + params["cl"] * np.log(F_n / 5.0), rtol=0, atol=1e-10)
     assert np.all(F_n > 0)
     assert np.all(np.isfinite(ev.max_real(params)))
-    assert np.allclose(model.evaluator().max_real(params), ev.max_real(params), rtol=1e-8, atol=1e-10)
+    assert np.allclose(model.evaluator("numpy").max_real(params), ev.max_real(params), rtol=1e-8, atol=1e-10)
 
 
 def test_a_law_not_finite_at_its_defaults_is_refused_at_load_in_one_line(tmp_path):
