@@ -171,8 +171,10 @@ def build_figures(result) -> list[FigureItem]:
         items.append(FigureItem(
             f"cdf_{name}.png", f"{ms.label}: empirical CDFs of max Re(λ) (paper Figs. 8b, 10, 14)",
             "Nominal curve: the fitted law of each application. Bounding curves: per application the "
-            "smallest and largest max Re over the corners of its model-error band. The curves at max Re = 0 "
-            f"give P(stable) = {p['nominal']:.3f} with the α = 0 interval [{p['min']:.3f}, {p['max']:.3f}].",
+            "smallest and largest max Re over the corners of its model-error band. "
+            + (f"The curves at max Re = 0 give P(stable) = {p['nominal']:.3f} with the α = 0 interval "
+               f"[{p['min']:.3f}, {p['max']:.3f}]." if p.get("determined", True) else
+               f"P(stable) is not determined: {ms.summary['adequacy']['sentence']}"),
             F.stability_cdfs(f"{ms.label} friction model", ms.nominal, ms.lower, ms.upper, p)))
     for name, ms in models.items():
         if "similarity" in ms.summary or ms.summary.get("friction_law_states"):
@@ -246,7 +248,8 @@ def _similarity_figures(models: dict) -> list[FigureItem]:
                 "as identified on the tribometer, the study's result). Small f: the friction state cannot follow "
                 "the vibration"
                 + (f" and the result tends to the frozen-friction limit (dashed: a constant coefficient at the law's "
-                   f"steady state μ₀, P(stable) = {frozen['p_stable']:.3f})" if frozen else "")
+                   f"steady state μ₀, P(stable) = {frozen['p_stable']:.3f})"
+                   if frozen and math.isfinite(frozen.get("p_stable") or float("nan")) else "")
                 + "; large f: the coefficient follows its steady-state characteristic at once.",
                 F.time_scale_sweep(f"{ms.label} law: rates × f", sweep), section="similarity"))
         ref = ms.summary.get("reference_sensitivity") or {}

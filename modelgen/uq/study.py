@@ -417,6 +417,8 @@ def _comparison(summaries: dict, decomposition: dict | None = None) -> dict | No
     if not plain or not rich:
         return None
     a, b = summaries[plain[0]], summaries[rich[0]]
+    if not (a["p_stable"].get("determined", True) and b["p_stable"].get("determined", True)):
+        return None   # a P(stable) that is not determined is compared with nothing
     wa = a["p_stable"]["max"] - a["p_stable"]["min"]
     wb = b["p_stable"]["max"] - b["p_stable"]["min"]
     ci = b["bootstrap"]["nominal"]
