@@ -84,14 +84,15 @@ def command(data, profile, model, out, columns, jobs, refine, strategy, discover
         counts, found, fits, procedure, law = _fit(source, column_map, reading, model_obj, jobs, options, discover,
                                                    discover_degree, settings, staging.path)
     target = out_dir / "parameters.csv"
-    if not counts["ok"] and not counts["non-identifiable"]:
+    if not counts["ok"] and not counts["non-identifiable"] and not counts["inadmissible"]:
         from ..data.reasons import no_usable
 
         raise no_usable(len(fits), [f.reason for f in fits], source=str(procedure.path),
                         prefix=f"{model_obj.name}: ", suffix=f"; per application in {target}")
     used = sorted({f.strategy for f in fits if f.strategy})
     click.echo(f"fitted {law.name} to {len(fits)} applications by {', '.join(used) or 'no strategy'} "
-               f"({counts['ok']} ok, {counts['non-identifiable']} non-identifiable, {counts['failed']} failed)"
+               f"({counts['ok']} ok, {counts['non-identifiable']} non-identifiable, "
+               f"{counts['inadmissible']} inadmissible, {counts['failed']} failed)"
                f" -> {target}")
     if found is not None:
         _report_discovery(found, out_dir)
@@ -127,7 +128,7 @@ def _fit(source, column_map, reading, model_obj, jobs, options, discover, discov
 
         _write_csv(folder / "discovery.csv", discovery_rows(found), ["application", "status"])
         _write_csv(folder / "discovery_terms.csv", structure_rows(found), ["state", "term"])
-    counts = {s: sum(f.status == s for f in fits) for s in ("ok", "non-identifiable", "failed")}
+    counts = {s: sum(f.status == s for f in fits) for s in ("ok", "non-identifiable", "inadmissible", "failed")}
     return counts, found, fits, procedure, law
 
 

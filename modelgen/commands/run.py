@@ -139,11 +139,18 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
         for name, r in result.summary["results"].items():
             p = r["p_stable"]
             ci = r["sampling"]
-            click.echo(f"{name}: P(stable) = {p['nominal']:.4f}  [{p['min']:.4f}, {p['max']:.4f}] (alpha = 0), "
-                       f"{100 * ci['level']:.0f} % CI {ci['lo']:.4f}..{ci['hi']:.4f} "
-                       f"({ci['from']}; bootstrap block {r['bootstrap']['block_length']:g}, sequence-model "
-                       f"memory {ci['model']['memory']:g}), "
-                       f"{r['n_applications']} applications, {r['n_failed']} excluded")
+            fit = r.get("adequacy", {})
+            if not p.get("determined", True):
+                click.echo(f"{name}: P(stable) not determined ({r['n_applications']} applications usable, "
+                           f"{r['n_failed']} excluded)")
+            else:
+                click.echo(f"{name}: P(stable) = {p['nominal']:.4f}  [{p['min']:.4f}, {p['max']:.4f}] (alpha = 0), "
+                           f"{100 * ci['level']:.0f} % CI {ci['lo']:.4f}..{ci['hi']:.4f} "
+                           f"({ci['from']}; bootstrap block {r['bootstrap']['block_length']:g}, sequence-model "
+                           f"memory {ci['model']['memory']:g}), "
+                           f"{r['n_applications']} applications, {r['n_failed']} excluded")
+            if fit.get("sentence"):
+                click.echo(f"{name}: {fit['sentence']}")
         if result.summary["data"].get("synthetic"):
             click.echo("data: the built-in synthetic procedure (demonstration numbers, not a measurement; "
                        "give yours with --data)")

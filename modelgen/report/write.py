@@ -101,7 +101,18 @@ def _row(ms, i: int, rec) -> dict:
     row["stable_nominal"] = bool(nominal < 0) if np.isfinite(nominal) else None
     for name, values in getattr(ms, "columns", {}).items():
         row[name] = values[i]
+    row.update(getattr(rec, "adequacy", {}) or {})
     return row
+
+
+def _adequacy_columns(result) -> list[str]:
+    """The per-application adequacy statistics (``adequacy_r2_<output>``,
+    ``adequacy_structured_<output>``, ``adequacy_runs_<output>``), in the order first seen."""
+    cols: list[str] = []
+    for ms in result.models.values():
+        for rec in ms.records:
+            cols += [c for c in (getattr(rec, "adequacy", {}) or {}) if c not in cols]
+    return cols
 
 
 def application_rows(result) -> tuple[list[str], list[dict]]:
@@ -118,7 +129,8 @@ def application_rows(result) -> tuple[list[str], list[dict]]:
     reader = getattr(result, "reader", {})
     rows = [{**_row(ms, i, rec), **reader.get(rec.application, {})}
             for ms in result.models.values() for i, rec in enumerate(ms.records)]
-    return _BASE_COLUMNS + band_cols + param_cols + _TAIL_COLUMNS + _extra_columns(result) + list(READER_COLUMNS), rows
+    return (_BASE_COLUMNS + band_cols + param_cols + _TAIL_COLUMNS + _extra_columns(result)
+            + _adequacy_columns(result) + list(READER_COLUMNS), rows)
 
 
 def applications_csv(result) -> str:
@@ -145,8 +157,10 @@ def build_figures(result) -> list[FigureItem]:
         items.append(FigureItem(
             f"cdf_{name}.png", f"{ms.label}: empirical CDFs of max Re(λ) (paper Figs. 8b, 10, 14)",
             "Nominal curve: the fitted law of each application. Bounding curves: per application the "
-            "smallest and largest max Re over the corners of its model-error band. The curves at max Re = 0 "
-            f"give P(stable) = {p['nominal']:.3f} with the α = 0 interval [{p['min']:.3f}, {p['max']:.3f}].",
+            "smallest and largest max Re over the corners of its model-error band. "
+            + (f"The curves at max Re = 0 give P(stable) = {p['nominal']:.3f} with the α = 0 interval "
+               f"[{p['min']:.3f}, {p['max']:.3f}]." if p.get("determined", True) else
+               f"P(stable) is not determined: {ms.summary['adequacy']['sentence']}"),
             F.stability_cdfs(f"{ms.label} friction model", ms.nominal, ms.lower, ms.upper, p)))
     for name, ms in models.items():
         if "similarity" in ms.summary or ms.summary.get("friction_law_states"):
@@ -228,7 +242,8 @@ def _similarity_figures(models: dict) -> list[FigureItem]:
                 "as identified on the tribometer, the study's result). Small f: the friction state cannot follow "
                 "the vibration"
                 + (f" and the result tends to the frozen-friction limit (dashed: a constant coefficient at the law's "
-                   f"steady state μ₀, P(stable) = {frozen['p_stable']:.3f})" if frozen else "")
+                   f"steady state μ₀, P(stable) = {frozen['p_stable']:.3f})"
+                   if frozen and math.isfinite(frozen.get("p_stable") or float("nan")) else "")
                 + "; large f: the coefficient follows its steady-state characteristic at once.",
                 F.time_scale_sweep(f"{ms.label} law: rates × f", sweep), section="similarity"))
         ref = ms.summary.get("reference_sensitivity") or {}

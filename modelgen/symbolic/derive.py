@@ -41,7 +41,7 @@ from .similarity import check_similarity
 from .spec import FitSpec, LawSpec, ModelSpec
 
 #: bump when the derivation changes; part of the on-disk cache key
-SYMBOLIC_VERSION = 1
+SYMBOLIC_VERSION = 2
 
 
 @dataclass
@@ -58,7 +58,10 @@ class FrictionLaw:
     "text": as written, "exponents": name -> {"quantity": e, "time": e}};
     ``fit``: the law file's :class:`~modelgen.symbolic.spec.FitSpec`;
     ``defaults``: parameter name -> default value (the composed model's overrides applied);
-    ``units``: parameter and state name -> unit text; ``source``: the law file's path.
+    ``units``: parameter and state name -> unit text; ``source``: the law file's path;
+    ``admissible``: where the law is physical (``[admissible]``): {"bounds": name -> (lo, hi),
+    "conditions": [(reason, sympy expression in the parameters that must be > 0)],
+    "relax": bool, "jacobian": d(rates)/d(states) (n_states, n_states) sympy Matrix}.
     """
 
     name: str
@@ -79,6 +82,7 @@ class FrictionLaw:
     #: parameter name -> declared sign (+1 positive, -1 negative); undeclared parameters absent
     signs: dict = field(default_factory=dict)
     source: str = ""
+    admissible: dict = field(default_factory=dict)
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
@@ -231,9 +235,19 @@ def friction_law(law: LawSpec, check=None) -> tuple[FrictionLaw, dict]:
         fit=law.fit, defaults={name: p.default for name, p in law.parameters.items()},
         units={**{n: p.unit for n, p in law.parameters.items()}, **{s.name: s.unit for s in law.states}},
         source=str(law.path), signs={n: p.sign for n, p in law.parameters.items() if p.sign},
+        admissible=_admissible(law, namespace, rates, states),
     )
     check_similarity(law_obj)
     return law_obj, namespace
+
+
+def _admissible(law: LawSpec, namespace: dict, rates: sp.Matrix, states: tuple) -> dict:
+    """The law's admissible region in sympy (see :class:`FrictionLaw`)."""
+    spec = law.admissible
+    return {"bounds": dict(spec.bounds),
+            "conditions": [(c.reason, expressions.to_sympy(c.tree, namespace)) for c in spec.conditions],
+            "relax": bool(spec.relax),
+            "jacobian": rates.jacobian(states) if states else sp.zeros(0, 0)}
 
 
 class _Where:
@@ -424,7 +438,9 @@ def _derive(spec: ModelSpec) -> SymbolicModel:
     else:
         equilibrium = None
         chain = []
-        guess = _linear_guess(residual, eq_syms)
+        guess = _default_guess(spec, where, residual, eq_syms, at_defaults, len(coords) + len(algebraic),
+                               _frictionless(mech, mech_expr, contact, positive, back, placeholder, at_rest, to_eq),
+                               fstates)
     validity = conditions + extra
 
     M, D, K = _mad_matrices(masses, forces_a, residuals_a, rates_a, coords, velocities, algebraic, fstates)
@@ -799,6 +815,32 @@ def _choose_branch(solutions, defaults, conditions, to_eq, equations, spec, coor
     if len(scored) > 1:
         why += "; several are valid there: the one closest to the unloaded position is used"
     return scored[0][1], why
+
+
+def _frictionless(mech, mech_expr, contact, positive, back, placeholder, at_rest, to_eq) -> sp.Matrix:
+    """The mechanics' steady-state rows (forces, then algebraic residuals) with the friction
+    coefficient set to zero, in the steady-state symbols."""
+    values = {**contact, **positive}
+    rows = [mech_expr(c.force, values) for c in mech.coordinates] + \
+           [mech_expr(a.residual, values) for a in mech.algebraic]
+    return sp.Matrix([r.subs(placeholder, 0).subs(back).subs(at_rest).subs(to_eq) for r in rows])
+
+
+def _default_guess(spec, where, residual, eq_syms, at_defaults, n_mechanics, frictionless, fstates) -> dict:
+    """Newton's start for every parameter set: the residual's linearisation at zero where
+    Newton converges from it at the defaults, else the steady state at the defaults found
+    from the model's operating point (:mod:`.steady_start`). A model whose steady state is
+    not finite at its defaults is refused here, at load, naming the law's rate (or
+    coefficient)."""
+    from .steady_start import default_steady_state
+
+    linear = _linear_guess(residual, eq_syms)
+    found, why, from_linear = default_steady_state(residual, eq_syms, at_defaults, linear, n_mechanics,
+                                                   frictionless)
+    if found is None:
+        key = where.of(fstates[0]) if fstates else (where.law, "law.coefficient")
+        raise _fail(key, why)
+    return linear if from_linear else {symbol: sp.Float(value) for symbol, value in found.items()}
 
 
 def _linear_guess(residual: sp.Matrix, unknowns) -> dict:
