@@ -144,8 +144,12 @@ def test_on_the_laws_own_data_the_verdict_is_adequate():
     from modelgen.uq import adequacy as verdicts
     from modelgen.uq.tasks import AppRecord
 
-    law = prepare(modelgen.load_model("hoffmann_ostermeyer").law)
-    apps, _ = law_procedure("hoffmann_ostermeyer", "stop", n_apps=4, seed=2, duration=10.0, speeds=(3.0, 8.0))
+    model = modelgen.load_model("hoffmann_ostermeyer")
+    law = prepare(model.law)
+    # gamma / 4: the model-unit defaults at these speeds give a coefficient of 2-4, which the
+    # measured-coefficient check ([0, 2]) rightly refuses; a quarter keeps it at 0.2-1.4
+    apps, _ = law_procedure("hoffmann_ostermeyer", "stop", n_apps=4, seed=2, duration=10.0, speeds=(3.0, 8.0),
+                            nominal={"gamma": model.law.defaults["gamma"] / 4.0})
     records = []
     for app in apps:
         fit = fit_application(app, law)
