@@ -267,7 +267,10 @@ class ApplicationFit:
     bands: output -> (min, max) of the bias measured(smoothed) − fitted law, in the law's
     band order; coulomb: mean/min/max of the smoothed coefficient-of-friction column;
     trace: {"time" (T,), "measured": {output: (T,)}, "simulated": {output: (T,)}}
-    downsampled, or None.
+    downsampled, or None; likelihood: the estimator's Gaussian likelihood in the space
+    where it is linear (equation error: ``{"space": "coefficients", "estimate" (K,),
+    "covariance" (K, K)}`` of the rates' library coefficients, kept for non-identifiable
+    applications too) or None — what partial pooling (:mod:`.population`) combines.
     """
 
     application: int
@@ -282,6 +285,7 @@ class ApplicationFit:
     strategy: str = ""
     covariance: np.ndarray | None = field(default=None, repr=False)
     _refitter: object = field(default=None, repr=False)
+    likelihood: dict | None = field(default=None, repr=False)
 
     def corners(self) -> np.ndarray:
         """The paper's envelope shifts (2**d, d): every combination of band ends."""
@@ -333,6 +337,7 @@ class Estimator:
         self.bands_, self.trace_, self.coefficient_stats_ = {}, None, {}
         self.diagnostics_ = self.signals_.reader
         self._refitter = None
+        self.likelihood_ = None
         if getattr(application, "status", "ok") != "ok":
             self.reason_ = getattr(application, "reason", "") or "failed in reading"
             self.strategy_ = ""
@@ -367,4 +372,5 @@ class Estimator:
     def result(self) -> ApplicationFit:
         return ApplicationFit(self.signals_.id, self.law.name, self.status_, self.reason_, dict(self.params_),
                               dict(self.diagnostics_), dict(self.bands_), dict(self.coefficient_stats_),
-                              self.trace_, self.strategy_, self.covariance_, self._refitter)
+                              self.trace_, self.strategy_, self.covariance_, self._refitter,
+                              getattr(self, "likelihood_", None))

@@ -187,6 +187,25 @@ def _parameter_covariance(lib, coefs: list, covs: list) -> tuple[np.ndarray, np.
     return full, np.sqrt(np.abs(var))
 
 
+def _coefficient_likelihood(coefs: list, covs: list) -> dict | None:
+    """The regressions' Gaussian likelihood in coefficient space (every coefficient, before
+    any parameter is flagged): ``{"space": "coefficients", "estimate" (K,), "covariance"
+    (K, K)}`` block-diagonal over the rates; degenerate directions carry zero variance and
+    no information (the covariance is the pseudo-inverse). Used to pool applications
+    (:mod:`.population`); None when a coefficient is not finite."""
+    flat = np.concatenate(coefs)
+    K = flat.size
+    cov = np.zeros((K, K))
+    o = 0
+    for c in covs:
+        k = c.shape[0]
+        cov[o:o + k, o:o + k] = c
+        o += k
+    if not (np.all(np.isfinite(flat)) and np.all(np.isfinite(cov))):
+        return None
+    return {"space": "coefficients", "estimate": flat, "covariance": cov}
+
+
 class EquationError(Estimator):
     """TVR + known-structure regression (every state measured). See the module doc."""
 
@@ -222,6 +241,7 @@ class EquationError(Estimator):
             self.diagnostics_.update({f"{k}_{state}": v for k, v in d.items()})
         self.diagnostics_["condition_number"] = float(max(conditions))
         raw = lib.to_parameters(coefs)
+        self.likelihood_ = _coefficient_likelihood(coefs, covs)
         full_cov, errors = _parameter_covariance(lib, coefs, covs)
         blocked, reasons = self._identifiability(raw, errors, flagged, unexplained)
         raw[blocked] = np.nan

@@ -70,6 +70,8 @@ def _matrix_model_entries(ms, options) -> None:
         ms.summary["fuzzy"]["extremes_check"] = {"run": False, "reason": MATRIX_MODEL_REASON}
     if options.identification_draws > 0:
         ms.summary["identification"] = {"available": False, "reason": MATRIX_MODEL_REASON}
+        if "pooling" in ms.summary:
+            ms.summary["pooling"]["p_stable"] = {"available": False, "reason": MATRIX_MODEL_REASON}
     if options.sweeps and ms.n_law_states():
         ms.summary["time_scale_sweep"] = {"available": False, "reason": MATRIX_MODEL_REASON}
 
@@ -92,6 +94,14 @@ def _checks(ms, index: int, options, stages: Stages) -> None:
                                                    options.identification_draws, *envelopes)
             ms.summary["identification"] = entry
             ms.columns.update(columns)
+        if ms.summary.get("pooling", {}).get("available"):
+            from .pooled import stability_probabilities
+
+            with stages.stage(f"P(stable | data) {ms.label}"):
+                entry, columns = stability_probabilities(ms, s, options.backend, (int(options.seed), 0x9B, index),
+                                                         options.identification_draws)
+                ms.summary["pooling"].update(entry)
+                ms.columns.update(columns)
 
 
 def _sweeps(studies: dict, name: str, sim, frozen: Frozen, backend: str) -> None:

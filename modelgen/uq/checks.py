@@ -167,6 +167,8 @@ def identification(ms, s: np.ndarray, backend: str, seed, n_draws: int = DEFAULT
     cov = np.full((n, p, p), np.nan)
     for i, (rec, ok) in enumerate(zip(ms.records, usable)):
         c = getattr(rec, "covariance", None)
+        if getattr(rec, "borrowed", ()) and rec.posterior is not None:
+            c = rec.posterior["params_cov"]     # borrowed parameters: the posterior under the population
         if ok and c is not None and np.shape(c) == (p, p):
             mean[i] = [rec.params.get(k, np.nan) for k in ms.parameter_names]
             cov[i] = c

@@ -188,11 +188,13 @@ def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s, step) -
     n, P = len(records), len(grid)
     scale = np.broadcast_to(np.asarray(1.0 if s is None else s, dtype=np.float64), (n,)).copy()
     _mark_without_scale(records, scale)
-    ok = np.array([r.status == "ok" for r in records], dtype=bool)
+    ok = np.array([r.usable for r in records], dtype=bool)
     idx = np.flatnonzero(ok)
     raw = np.full((n, P, len(names)), np.nan)
     for i in idx:
-        raw[i] = records[i].grid_params
+        rec = records[i]
+        # an application that borrows from the population has no band: its nominal point everywhere
+        raw[i] = rec.grid_params if rec.grid_params is not None else [rec.params[k] for k in names]
     flat = {k: raw[idx].reshape(-1, len(names))[:, j] for j, k in enumerate(names)}
     model_flat = _model_units(name, flat, np.repeat(scale[idx], P))
     values = np.full((n, P), np.nan)
@@ -207,7 +209,7 @@ def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s, step) -
         peak_model = _model_units(name, peak_params, scale[invalid])
         reasons = step.reasons(peak_model, ids[invalid])
         for i, why in zip(np.flatnonzero(invalid), reasons):
-            records[i].status = "failed"
+            records[i].status, records[i].borrowed = "failed", ()
             # the model's own reason first: it is the kind the one-line summary counts
             records[i].reason = f"{why} (invalid steady state)" if why else "max Re not finite"
         values[invalid] = np.nan
@@ -234,8 +236,8 @@ def _mark_without_scale(records: list[AppRecord], scale: np.ndarray) -> None:
     """An application without a finite positive scale factor (``--operating-point
     per-application`` and a mean load-speed level that is not positive) cannot be mapped."""
     for rec, value in zip(records, scale):
-        if rec.status == "ok" and not (np.isfinite(value) and value > 0):
-            rec.status = "failed"
+        if rec.usable and not (np.isfinite(value) and value > 0):
+            rec.status, rec.borrowed = "failed", ()
             rec.reason = "no scale factor: the application's mean matched quantity is not positive"
 
 
@@ -468,6 +470,7 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
     path, procedure, apps, sims = _load_data(data, columns, options, models, stages)
     scales = {n: sim.entry for n, sim in sims.items()}
     by_model = _identify(apps, options, executor, stages)
+    pooling = _pool(by_model, options)
     steps = {n: _stability_step(n, options, executor, stages) for n in options.models}
     with stages.stage("stability"):
         studies = {n: _analyse(n, by_model[n], options, sims[n].s if n in sims else None, steps[n])
@@ -480,6 +483,8 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
         summaries = {n: _summarise(ms, options, block) for n, ms in studies.items()}
         for n, ms in studies.items():
             ms.summary = summaries[n]
+            if n in pooling:
+                ms.summary["pooling"] = pooling[n]
             if n in scales:
                 ms.summary["similarity"] = scales[n]
             if ms.fe is not None:
@@ -572,6 +577,16 @@ def _identify(apps, options: StudyOptions, executor: Executor, stages: Stages) -
         for rec in part:
             by_model[rec.model].append(rec)
     return by_model
+
+
+def _pool(by_model: dict, options: StudyOptions) -> dict:
+    """``results.MODEL.pooling`` of every model: the procedure's population and each
+    application's posterior (:mod:`.pooled`); applications that do not determine some
+    parameters borrow them instead of being dropped."""
+    from .pooled import pool_records
+
+    return {n: pool_records(records, tuple(prepared_law(n).params), getattr(prepared_law(n), "library", None))
+            for n, records in by_model.items()}
 
 
 def _with_shared_values(law, apps, options: StudyOptions):

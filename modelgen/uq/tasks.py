@@ -30,7 +30,10 @@ class AppRecord:
     None; ``strategy``: the identification strategy; ``covariance``: (n_law, n_law) or None
     (:class:`modelgen.identify.fit.ApplicationFit`); ``refitter``: the fit's refit data
     (small, picklable; None when the law is refitted by Gauss-Newton per point), for the
-    global check of the alpha-cut extremes (:mod:`.checks`).
+    global check of the alpha-cut extremes (:mod:`.checks`); ``posterior``: (median (n_law,),
+    covariance (n_law, n_law)) under the procedure's population (:mod:`.pooled`), or None;
+    ``borrowed``: the parameters a ``non-identifiable`` application takes from the
+    population (empty when it determines all, or is not pooled).
     """
 
     model: str
@@ -45,6 +48,14 @@ class AppRecord:
     strategy: str = ""
     covariance: np.ndarray | None = None
     refitter: object = None
+    posterior: tuple | None = None
+    borrowed: tuple = ()
+    likelihood: dict | None = None
+
+    @property
+    def usable(self) -> bool:
+        """The study uses the application: fitted, or its undetermined parameters borrowed."""
+        return self.status == "ok" or bool(self.borrowed)
 
 
 def law_of(model):
@@ -70,7 +81,7 @@ def band_record(model: str, estimator, alphas) -> AppRecord:
     point of the transformation-method grid over its bands (:class:`~.fuzzy.Grid`)."""
     fit = estimator.result()
     rec = AppRecord(model, int(fit.application), fit.status, fit.reason, coulomb=dict(fit.coulomb),
-                    strategy=fit.strategy, covariance=fit.covariance)
+                    strategy=fit.strategy, covariance=fit.covariance, likelihood=fit.likelihood)
     rec.params = {k: float(v) for k, v in fit.params.items()}
     if fit.status != "ok":
         rec.reason = rec.reason or "identification failed"

@@ -1,0 +1,268 @@
+"""Partial pooling of per-application parameters: the procedure's population as the prior.
+
+Every application of a procedure is one realisation of the friction: its parameters
+``z_i`` (p,) are drawn from the procedure's population, and its estimator reports an
+estimate of those parameters it determines, with their covariance. An application that
+does not excite some direction (a drag held at one operating point: the rates' library
+columns nearly collinear, standard errors above the value) reports those parameters as
+not determined; dropping it would bias every statistic over applications towards the
+applications that do excite them. Instead (a random-effects / empirical-Bayes model):
+
+* ``z_i ~ N(m, S)`` — the population, in a transformed space: logarithms for parameters
+  positive wherever they are estimated (log-normal scatter), the values otherwise;
+* ``y_i = P_i z_i + e_i, e_i ~ N(0, C_i)`` — the estimate of application ``i`` on the
+  components it determines (``P_i`` selects them), ``C_i`` the marginal covariance of
+  those components (the estimator's covariance mapped to the transformed space by the
+  delta method);
+* ``m, S`` by maximum likelihood of the marginal model ``y_i ~ N(P_i m, P_i S P_iᵀ + C_i)``
+  (:func:`fit_population`: EM, every application weighted by its own precision, the
+  missing components integrated out; the estimate of ``S`` is the spread of the *true*
+  parameters, the estimation noise removed);
+* every application's posterior ``N(mu_i, V_i)``: precision ``V_i⁻¹ = S⁻¹ + P_iᵀ C_i⁻¹ P_i``,
+  mean ``mu_i = V_i (S⁻¹ m + P_iᵀ C_i⁻¹ y_i)`` — the precision-weighted combination of its
+  own estimate and the population. Directions the application determines keep (almost)
+  their own estimate; directions it does not come from the population, conditioned on
+  the determined ones through the population's correlations.
+
+Shapes: n applications, p parameters. Units: those of the estimates (tribometer units in
+:mod:`modelgen.identify`); the transformed space is dimensionless where logarithmic.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Population", "Posteriors", "fit_population", "posteriors", "pool"]
+
+#: relative floor on the population variance of a component (keeps S invertible when the
+#: estimates explain the whole spread)
+_VARIANCE_FLOOR = 1e-10
+
+
+@dataclass
+class Population:
+    """The procedure's population of parameters in the transformed space.
+
+    ``names`` (p,); ``log`` (p,) bool: component is ``log(parameter)``; ``mean`` (p,);
+    ``cov`` (p, p); ``n_applications``: applications that determine at least one
+    component; ``n_complete``: those that determine every component; ``iterations``,
+    ``converged``: of the EM; ``log_likelihood``: of the marginal model at the estimate.
+    """
+
+    names: tuple
+    log: np.ndarray
+    mean: np.ndarray
+    cov: np.ndarray
+    n_applications: int
+    n_complete: int
+    iterations: int
+    converged: bool
+    log_likelihood: float
+
+    def median(self) -> dict:
+        """Population median (log components) or mean of every parameter, natural units."""
+        values = np.where(self.log, np.exp(self.mean), self.mean)
+        return {k: float(v) for k, v in zip(self.names, values)}
+
+    def spread(self) -> dict:
+        """Standard deviation of every component in the transformed space (of ln where log)."""
+        return {k: float(v) for k, v in zip(self.names, np.sqrt(np.diag(self.cov)))}
+
+
+@dataclass
+class Posteriors:
+    """Per-application posteriors (transformed space) and what each application determined.
+
+    ``mean`` (n, p), ``cov`` (n, p, p); ``observed`` (n, p) bool: the application's own
+    estimate of the component entered; ``usable`` (n,) bool: the application has a
+    posterior (it determined at least one component, or ``borrow_all``).
+    """
+
+    mean: np.ndarray
+    cov: np.ndarray
+    observed: np.ndarray
+    usable: np.ndarray
+
+    def natural(self, log: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Posterior median (log components) / mean (n, p) in natural units and the covariance
+        (n, p, p) mapped back to first order (``diag(x) V diag(x)`` for log components)."""
+        x = np.where(log[None, :], np.exp(self.mean), self.mean)
+        d = np.where(log[None, :], x, 1.0)
+        return x, self.cov * d[:, :, None] * d[:, None, :]
+
+
+def transform(estimates: np.ndarray, covariances: np.ndarray, log: np.ndarray):
+    """Estimates (n, p) and covariances (n, p, p) in the transformed space; a log component
+    whose estimate is not positive is not observed there (NaN)."""
+    x = np.asarray(estimates, dtype=np.float64)
+    C = np.asarray(covariances, dtype=np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        y = np.where(log[None, :], np.log(np.where(x > 0, x, np.nan)), x)
+        d = np.where(log[None, :], 1.0 / x, 1.0)
+        Cz = C * d[:, :, None] * d[:, None, :]
+    return y, Cz
+
+
+def observed_components(y: np.ndarray, Cz: np.ndarray) -> np.ndarray:
+    """(n, p) bool: components with a finite estimate and a finite, positive variance whose
+    covariances with the other observed components are finite."""
+    var = np.einsum("kii->ki", Cz)
+    obs = np.isfinite(y) & np.isfinite(var) & (var > 0)
+    for _ in range(2):   # a finite variance with a non-finite covariance to an observed one: drop
+        bad = ~np.isfinite(np.where(obs[:, :, None] & obs[:, None, :], Cz, 0.0))
+        obs &= ~bad.any(axis=2)
+    return obs
+
+
+def _information(y, Cz, obs):
+    """Information matrices A (n, p, p) and vectors b (n, p) of every application's estimate
+    on its observed components (zero elsewhere)."""
+    n, p = y.shape
+    A = np.zeros((n, p, p))
+    b = np.zeros((n, p))
+    for pattern in np.unique(obs, axis=0):
+        rows = np.flatnonzero(np.all(obs == pattern, axis=1))
+        idx = np.flatnonzero(pattern)
+        if not idx.size:
+            continue
+        block = Cz[np.ix_(rows, idx, idx)]
+        block = 0.5 * (block + block.transpose(0, 2, 1))
+        inv = np.linalg.pinv(block, hermitian=True)
+        A[np.ix_(rows, idx, idx)] = inv
+        b[np.ix_(rows, idx)] = np.einsum("kij,kj->ki", inv, y[np.ix_(rows, idx)])
+    return A, b
+
+
+def _posterior(A, b, mean, cov):
+    """Posterior means (n, p) and covariances (n, p, p) under the prior N(mean, cov)."""
+    prec = np.linalg.inv(cov)
+    L = A + prec[None]
+    V = np.linalg.inv(L)
+    V = 0.5 * (V + V.transpose(0, 2, 1))
+    mu = np.einsum("kij,kj->ki", V, b + (prec @ mean)[None])
+    return mu, V
+
+
+class _EMStep:
+    """One EM update of (mean, cov) for fixed information matrices ``A`` and vectors ``b``."""
+
+    def __init__(self, A, b, floor):
+        self.A, self.b, self.floor = A, b, floor
+
+    def __call__(self, mean, cov):
+        mu, V = _posterior(self.A, self.b, mean, cov)
+        new_mean = mu.mean(axis=0)
+        r = mu - new_mean[None]
+        new_cov = (V.sum(axis=0) + r.T @ r) / mu.shape[0]
+        return new_mean, 0.5 * (new_cov + new_cov.T) + np.diag(self.floor)
+
+
+def _marginal_log_likelihood(y, Cz, obs, mean, cov) -> float:
+    total = 0.0
+    for pattern in np.unique(obs, axis=0):
+        idx = np.flatnonzero(pattern)
+        if not idx.size:
+            continue
+        rows = np.flatnonzero(np.all(obs == pattern, axis=1))
+        M = cov[np.ix_(idx, idx)][None] + Cz[np.ix_(rows, idx, idx)]
+        r = y[np.ix_(rows, idx)] - mean[idx][None]
+        sign, logdet = np.linalg.slogdet(M)
+        quad = np.einsum("ki,ki->k", r, np.linalg.solve(M, r[:, :, None])[:, :, 0])
+        total += float(np.sum(-0.5 * (logdet + quad + idx.size * np.log(2 * np.pi))))
+    return total
+
+
+def fit_population(estimates, covariances, names=None, log=None, max_iter: int = 2000,
+                   tol: float = 1e-7) -> Population:
+    """Population mean and covariance (transformed space) by EM on the random-effects model.
+
+    ``estimates`` (n, p): NaN where an application does not determine a component;
+    ``covariances`` (n, p, p) of the estimates (natural units; NaN rows/columns where not
+    determined); ``log`` (p,) bool: components modelled in logarithms (default: those
+    positive in every application that estimates them). Raises ValueError when fewer than
+    two applications determine some component.
+    """
+    x = np.atleast_2d(np.asarray(estimates, dtype=np.float64))
+    n, p = x.shape
+    names = tuple(names) if names is not None else tuple(f"p{j}" for j in range(p))
+    if log is None:
+        with np.errstate(invalid="ignore"):
+            log = np.array([bool(np.all(x[np.isfinite(x[:, j]), j] > 0)) for j in range(p)])
+    log = np.asarray(log, dtype=bool)
+    y, Cz = transform(x, covariances, log)
+    obs = observed_components(y, Cz)
+    counts = obs.sum(axis=0)
+    if np.any(counts < 2):
+        missing = [names[j] for j in np.flatnonzero(counts < 2)]
+        raise ValueError(f"fewer than two applications determine {', '.join(missing)}")
+    A, b = _information(y, Cz, obs)
+    # start: precision-free moments of the observed components
+    mean = np.array([np.mean(y[obs[:, j], j]) for j in range(p)])
+    var0 = np.array([np.var(y[obs[:, j], j]) for j in range(p)])
+    scale = np.maximum(var0, 1e-300)
+    cov = np.diag(np.maximum(var0, _VARIANCE_FLOOR * np.maximum(mean ** 2, 1.0)))
+    floor = _VARIANCE_FLOOR * np.maximum(scale, np.maximum(mean ** 2, 1.0) * 1e-6)
+    step = _EMStep(A, b, floor)
+    converged, it = False, 0
+    loglik = _marginal_log_likelihood(y, Cz, obs, mean, cov)
+    while it < max_iter:
+        # SQUAREM (Varadhan & Roland 2008): two EM steps, an extrapolation along them, one
+        # more EM step from there; kept only where the marginal likelihood does not fall
+        m1, c1 = step(mean, cov)
+        m2, c2 = step(m1, c1)
+        it += 2
+        r = np.concatenate([m1 - mean, (c1 - cov).ravel()])
+        v = np.concatenate([m2 - 2 * m1 + mean, (c2 - 2 * c1 + cov).ravel()])
+        nv = float(np.linalg.norm(v))
+        best_m, best_c = m2, c2
+        if nv > 0:
+            a = -float(np.linalg.norm(r)) / nv
+            if a < -1.0:
+                me = mean - 2 * a * (m1 - mean) + a * a * (m2 - 2 * m1 + mean)
+                ce = cov - 2 * a * (c1 - cov) + a * a * (c2 - 2 * c1 + cov)
+                ce = 0.5 * (ce + ce.T)
+                if np.all(np.linalg.eigvalsh(ce) > 0):
+                    me, ce = step(me, ce)
+                    it += 1
+                    if _marginal_log_likelihood(y, Cz, obs, me, ce) >= _marginal_log_likelihood(y, Cz, obs, m2, c2):
+                        best_m, best_c = me, ce
+        new_loglik = _marginal_log_likelihood(y, Cz, obs, best_m, best_c)
+        sd = np.sqrt(np.diag(best_c))
+        change = max(np.max(np.abs(best_m - mean) / sd), np.max(np.abs(best_c - cov) / np.outer(sd, sd)))
+        mean, cov = best_m, best_c
+        if change < tol or abs(new_loglik - loglik) < tol * 1e-3:
+            converged = True
+            break
+        loglik = new_loglik
+    complete = int(np.sum(np.all(obs, axis=1)))
+    return Population(names, log, mean, cov, int(np.sum(obs.any(axis=1))), complete, it, converged,
+                      _marginal_log_likelihood(y, Cz, obs, mean, cov))
+
+
+def posteriors(population: Population, estimates, covariances, borrow_all: bool = False) -> Posteriors:
+    """Every application's posterior under the population (module doc).
+
+    ``borrow_all``: applications that determine no component get the population itself
+    (otherwise they have no posterior, ``usable`` False)."""
+    x = np.atleast_2d(np.asarray(estimates, dtype=np.float64))
+    y, Cz = transform(x, covariances, population.log)
+    obs = observed_components(y, Cz)
+    A, b = _information(y, Cz, obs)
+    mu, V = _posterior(A, b, population.mean, population.cov)
+    usable = obs.any(axis=1) | bool(borrow_all)
+    mu[~usable] = np.nan
+    V[~usable] = np.nan
+    return Posteriors(mu, V, obs, usable)
+
+
+def pool(estimates, covariances, names=None, log=None, usable=None):
+    """(Population, Posteriors) of the applications ``usable`` (n,) bool (default: all):
+    the population fitted on them, the posteriors of every one of them (NaN elsewhere)."""
+    x = np.atleast_2d(np.asarray(estimates, dtype=np.float64))
+    C = np.asarray(covariances, dtype=np.float64)
+    keep = np.ones(x.shape[0], dtype=bool) if usable is None else np.asarray(usable, dtype=bool)
+    pop = fit_population(x[keep], C[keep], names, log)
+    post = posteriors(pop, np.where(keep[:, None], x, np.nan), np.where(keep[:, None, None], C, np.nan))
+    return pop, post

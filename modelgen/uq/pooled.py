@@ -1,0 +1,257 @@
+"""Every application used: the study's partial pooling and P(stable | data) per application.
+
+After the per-application fits of one model, :func:`pool_records` fits the procedure's
+population of parameters (:mod:`modelgen.identify.population`) from every application
+that determines at least one parameter — ``ok`` and ``non-identifiable`` alike, each with
+its own covariance — and gives every application its posterior. An application whose
+estimator left parameters undetermined keeps its status and reason (flagged in every
+output) and *borrows* them: its nominal parameters become its posterior median, so it
+enters every CDF and probability instead of being dropped. Its model-error band is not
+measured (the estimator simulates only complete fits), so its band grid is its nominal
+point (counted, ``n_without_band``). Applications that determine every parameter keep
+their own estimate as the nominal one (their posterior differs from it by the shrinkage).
+
+:func:`stability_probabilities` then turns each application's posterior into
+``P(stable | data of application i)`` by seeded draws through the model's evaluator, and
+P(stable) as the mean of those (``results.MODEL.pooling.p_stable``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+METHOD = ("random-effects model of the per-application parameters (log where positive): population mean and "
+          "covariance by EM on every application's estimate with its own covariance (undetermined parameters "
+          "integrated out); each application's posterior = precision-weighted combination of its estimate and "
+          "the population; P(stable | data) per application from draws of its posterior")
+
+
+def _enters(rec) -> bool:
+    return rec.status in ("ok", "non-identifiable")
+
+
+def _parameter_arrays(records, names):
+    """Estimates (n, p), covariances (n, p, p) and the applications (n,) that can enter."""
+    n, p = len(records), len(names)
+    x = np.full((n, p), np.nan)
+    C = np.full((n, p, p), np.nan)
+    enter = np.zeros(n, dtype=bool)
+    for i, rec in enumerate(records):
+        c = rec.covariance
+        if _enters(rec) and c is not None and np.shape(c) == (p, p):
+            x[i] = [rec.params.get(k, np.nan) for k in names]
+            C[i] = c
+            enter[i] = True
+    return x, C, enter
+
+
+def _coefficient_arrays(records):
+    """Coefficient estimates (n, K), covariances (n, K, K) and the applications (n,) that
+    enter, from the equation-error likelihoods; None when some usable fit has none."""
+    entering = [r for r in records if _enters(r)]
+    if not entering or any(r.likelihood is None or r.likelihood.get("space") != "coefficients" for r in entering):
+        return None
+    K = entering[0].likelihood["estimate"].size
+    n = len(records)
+    x = np.full((n, K), np.nan)
+    C = np.full((n, K, K), np.nan)
+    enter = np.zeros(n, dtype=bool)
+    for i, rec in enumerate(records):
+        if _enters(rec) and rec.likelihood["estimate"].size == K:
+            x[i], C[i], enter[i] = rec.likelihood["estimate"], rec.likelihood["covariance"], True
+    return x, C, enter
+
+
+def coefficient_map(library):
+    """``(c (..., K)) -> parameters (..., p)`` of a known-structure library (tribometer units)."""
+    sizes = [rate.size for rate in library.rates]
+    split = np.cumsum(sizes)[:-1]
+    return lambda c: library.to_parameters(np.split(np.asarray(c, dtype=np.float64), split, axis=-1))
+
+
+def _mapped_covariance(to_params, mean, cov):
+    """Parameter covariances (n, p, p) by the delta method (central differences of ``to_params``)."""
+    n, K = mean.shape
+    h = 1e-6 * np.maximum(np.abs(mean), 1e-300)                            # (n, K)
+    stencil = np.concatenate([mean[:, None, :] + h[:, None, :] * np.eye(K)[None],
+                              mean[:, None, :] - h[:, None, :] * np.eye(K)[None]], axis=1)
+    vals = to_params(stencil)                                              # (n, 2K, p)
+    J = np.transpose(vals[:, :K] - vals[:, K:], (0, 2, 1)) / (2 * h[:, None, :])   # (n, p, K)
+    return np.einsum("npk,nkl,nql->npq", J, cov, J)
+
+
+def pool_records(records: list, names: tuple, library=None) -> dict:
+    """Fit the population of one model's applications and attach every posterior.
+
+    ``records``: the model's :class:`~.tasks.AppRecord` list, modified in place:
+    ``posterior`` = {"space": "coefficients" | "parameters", "mean" (d,), "cov" (d, d) in
+    that space, "params" (p,), "params_cov" (p, p) in tribometer units}; for an application
+    that borrows, ``borrowed`` = the parameters it did not determine, ``params`` = its
+    posterior point, its reason extended. ``library``: the law's known-structure library;
+    when every usable fit carries its coefficient likelihood (equation error), the
+    population is fitted in coefficient space, where the likelihood is exactly Gaussian and
+    a direction one application does not determine has zero information instead of a
+    parameter flagged NaN. Returns ``results.MODEL.pooling`` without the probabilities."""
+    from ..identify.population import fit_population, posteriors
+
+    names = tuple(names)
+    n_nonid = sum(r.status == "non-identifiable" for r in records)
+    base = {"n_non_identifiable": int(n_nonid), "method": METHOD}
+    coefficients = _coefficient_arrays(records) if library is not None else None
+    if coefficients is not None:
+        space, (x, C, enter) = "coefficients", coefficients
+        labels = [f"c{k}" for k in range(x.shape[1])]
+        log = np.zeros(x.shape[1], dtype=bool)
+    else:
+        space, (x, C, enter) = "parameters", _parameter_arrays(records, names)
+        labels, log = list(names), None
+    if not enter.any():
+        return {"available": False, "reason": "no application's fit gives a parameter covariance", **base}
+    var = np.einsum("kii->ki", C)
+    with np.errstate(invalid="ignore"):
+        pooled = np.sum(np.isfinite(x) & np.isfinite(var) & (var > 0), axis=0) >= 2
+    if not pooled.any():
+        return {"available": False, "reason": "fewer than two applications determine any parameter", **base}
+    j = np.flatnonzero(pooled)
+    try:
+        pop = fit_population(x[enter][:, j], C[enter][:, j][:, :, j], [labels[k] for k in j],
+                             None if log is None else log[j])
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        return {"available": False, "reason": f"population not estimable: {exc}", **base}
+    post = posteriors(pop, np.where(enter[:, None], x[:, j], np.nan),
+                      np.where(enter[:, None, None], C[:, j][:, :, j], np.nan))
+    point, pcov = post.natural(pop.log)                # in the pooled space
+    full = np.where(enter[:, None], x, np.nan)
+    full[:, j] = point
+    full_cov = np.zeros(C.shape)
+    full_cov[np.ix_(np.arange(len(records)), j, j)] = pcov
+    if space == "coefficients":
+        to_params = coefficient_map(library)
+        with np.errstate(all="ignore"):
+            theta = to_params(np.where(np.isfinite(full), full, 0.0))
+            theta_cov = _mapped_covariance(to_params, np.where(np.isfinite(full), full, 0.0), full_cov)
+    else:
+        theta, theta_cov = full, full_cov
+    n_borrowing = 0
+    for i, rec in enumerate(records):
+        if not (enter[i] and post.usable[i]) or not np.all(np.isfinite(theta[i])) \
+                or not np.all(np.isfinite(theta_cov[i])):
+            continue
+        rec.posterior = {"space": space, "mean": full[i], "cov": full_cov[i], "params": theta[i],
+                         "params_cov": theta_cov[i]}
+        if rec.status == "non-identifiable":
+            missing = tuple(k for k in names if not np.isfinite(rec.params.get(k, np.nan)))
+            rec.borrowed = missing or ("none",)
+            rec.params = {k: float(v) for k, v in zip(names, theta[i])}
+            rec.grid_params = None
+            rec.reason = (f"{rec.reason}; " if rec.reason else "") + (
+                f"{', '.join(missing) or 'the fit'} from the procedure's population (partial pooling), "
+                "no model-error band")
+            n_borrowing += 1
+    entry = {
+        "available": True, **base, "space": space,
+        "n_applications": int(pop.n_applications), "n_complete": int(pop.n_complete),
+        "n_borrowing": int(n_borrowing), "n_without_band": int(n_borrowing),
+        "n_left_out": int(sum(r.status == "non-identifiable" and not r.borrowed for r in records)),
+        "iterations": int(pop.iterations), "converged": bool(pop.converged),
+        "log_likelihood": float(pop.log_likelihood),
+    }
+    usable = np.array([r.posterior is not None for r in records])
+    if usable.any():
+        with np.errstate(divide="ignore", invalid="ignore"):
+            logs = np.log(theta[usable])
+        positive = np.all(theta[usable] > 0, axis=0)
+        centre = np.where(positive, np.exp(np.nanmedian(np.where(positive, logs, 0.0), axis=0)),
+                          np.nanmedian(theta[usable], axis=0))
+        entry["population"] = {"median": {k: float(v) for k, v in zip(names, centre)},
+                               "sd_log": {k: float(np.nanstd(logs[:, m])) for m, k in enumerate(names)
+                                          if positive[m]}}
+    return entry
+
+
+def _correlation(cov: np.ndarray) -> np.ndarray:
+    d = np.sqrt(np.diag(cov))
+    return cov / np.outer(d, d)
+
+
+def posterior_arrays(ms) -> tuple[np.ndarray, np.ndarray]:
+    """Posterior parameter points (n, p) and covariances (n, p, p) in tribometer units, NaN
+    where an application has none or is not usable in the study."""
+    n, p = len(ms.records), len(ms.parameter_names)
+    mean = np.full((n, p), np.nan)
+    cov = np.full((n, p, p), np.nan)
+    for i, rec in enumerate(ms.records):
+        if rec.posterior is not None and np.isfinite(ms.nominal[i]):
+            mean[i], cov[i] = rec.posterior["params"], rec.posterior["params_cov"]
+    return mean, cov
+
+
+def _draw_parameters(ms, n_draws: int, seed, library):
+    """Posterior draws of the parameters (n, D, p) in tribometer units (NaN rows where no
+    posterior) and the draws outside the sign pattern of the population (n, D) bool."""
+    from . import propagation
+
+    n, p = len(ms.records), len(ms.parameter_names)
+    out = np.full((n, int(n_draws), p), np.nan)
+    has = np.array([r.posterior is not None and np.isfinite(v) for r, v in zip(ms.records, ms.nominal)])
+    if not has.any():
+        return out, np.zeros((n, int(n_draws)), dtype=bool), has
+    recs = [r for r, h in zip(ms.records, has) if h]
+    space = recs[0].posterior["space"]
+    mean = np.array([r.posterior["mean"] for r in recs])
+    cov = np.array([r.posterior["cov"] for r in recs])
+    if space == "coefficients":
+        z = propagation.draw(mean, cov, n_draws, seed)
+        with np.errstate(all="ignore"):
+            out[has] = coefficient_map(library)(z)
+    else:
+        positive = np.all(mean > 0, axis=0)
+        out[has] = propagation.draw(mean, cov, n_draws, seed, log_mask=positive)
+    points = np.array([r.posterior["params"] for r in recs])
+    sign = np.sign(np.median(points, axis=0))
+    with np.errstate(invalid="ignore"):
+        outside = np.any(~np.isfinite(out) | (np.sign(out) != sign[None, None, :]) & (sign != 0)[None, None, :],
+                         axis=2)
+    outside[~has] = False
+    return out, outside, has
+
+
+def stability_probabilities(ms, s: np.ndarray, backend: str, seed, n_draws: int) -> tuple[dict, dict]:
+    """``P(stable | data)`` per application from ``n_draws`` seeded draws of its posterior
+    and their mean over the usable applications; draws whose parameters leave the sign
+    pattern of the population (a rate that no longer relaxes) are left out and counted.
+
+    Returns (entries added to ``results.MODEL.pooling``, applications.csv columns)."""
+    from .checks import _max_real_model_units, _unit_factors
+    from .tasks import prepared_law
+
+    usable = np.isfinite(ms.nominal)
+    library = getattr(prepared_law(ms.source or ms.name), "library", None)
+    X, outside, has = _draw_parameters(ms, n_draws, seed, library)
+    if not has.any():
+        return {}, {}
+    factors = _unit_factors(ms, np.where(np.isfinite(s), s, 1.0))
+    Xm = X * factors[:, None, :]
+    keep = has[:, None] & ~outside
+    values = np.full(outside.shape, np.nan)
+    if keep.any():
+        values[keep] = _max_real_model_units(ms, backend)(Xm[keep])
+    finite = np.isfinite(values)
+    with np.errstate(invalid="ignore"):
+        p_i = np.where(finite.sum(axis=1) > 0, np.sum(finite & (values < 0), axis=1) / finite.sum(axis=1), np.nan)
+    # an application without a posterior (no covariance) keeps its 0/1 verdict
+    verdict = np.where(np.isfinite(p_i), p_i, (ms.nominal < 0).astype(np.float64))
+    verdict = np.where(usable, verdict, np.nan)
+    borrowed = np.array([bool(r.borrowed) for r in ms.records])
+    entry = {"p_stable": {
+        "expected": float(np.nanmean(verdict[usable])) if usable.any() else float("nan"),
+        "nominal": float(np.mean(ms.nominal[usable] < 0)) if usable.any() else float("nan"),
+        "borrowing_expected": float(np.nanmean(verdict[usable & borrowed])) if (usable & borrowed).any() else None,
+        "n_applications": int(usable.sum()), "n_with_posterior": int((has & usable).sum()),
+        "n_draws": int(n_draws), "n_draws_outside": int(outside.sum()),
+        "n_invalid_draws": int(np.sum(keep & ~finite)),
+        "method": "mean over the usable applications of P(stable | data of the application): the share of "
+                  "stable draws of its posterior (applications without a covariance: their 0/1 verdict)"}}
+    columns = {"p_stable_given_data": verdict,
+               "borrowed": np.array([",".join(r.borrowed) for r in ms.records], dtype=object)}
+    return entry, columns

@@ -1,0 +1,84 @@
+"""Partial pooling (modelgen.identify.population, modelgen.uq.pooled): the population is
+recovered from noisy, incomplete estimates; a posterior is the closed-form Gaussian
+conditioning; an application that does not determine a parameter borrows it, stays
+flagged and is used."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from modelgen.identify.population import fit_population, pool, posteriors
+from modelgen.uq.pooled import pool_records
+from modelgen.uq.tasks import AppRecord
+
+MEAN = np.log([1e-4, 3000.0, 10.0])
+COV = np.array([[0.04, 0.01, 0.0], [0.01, 0.02, 0.005], [0.0, 0.005, 0.01]])
+
+
+def _procedure(n=300, seed=1, missing=0.3):
+    rng = np.random.default_rng(seed)
+    z = rng.multivariate_normal(MEAN, COV, n)
+    sd = np.array([0.1, 0.05, 0.1]) * rng.uniform(0.5, 2.0, (n, 1))
+    est = np.exp(z + sd * rng.standard_normal((n, 3)))
+    cov = np.array([np.diag((e * s) ** 2) for e, s in zip(est, sd)])       # delta method: sd of ln
+    gone = rng.random(n) < missing
+    est[gone, 1] = np.nan
+    cov[gone, 1, :] = np.nan
+    cov[gone, :, 1] = np.nan
+    return z, est, cov, gone
+
+
+def test_population_and_posteriors_are_calibrated():
+    z, est, cov, gone = _procedure()
+    pop, post = pool(est, cov, ["a", "b", "c"])
+    assert pop.converged and pop.log.all()
+    np.testing.assert_allclose(pop.mean, MEAN, atol=0.03)
+    np.testing.assert_allclose(np.sqrt(np.diag(pop.cov)), np.sqrt(np.diag(COV)), rtol=0.15)
+    # the estimation noise is removed: the raw spread of the estimates of a is much wider
+    assert np.var(np.log(est[:, 0])) > 1.2 * pop.cov[0, 0]
+    zs = (post.mean - z) / np.sqrt(np.einsum("kii->ki", post.cov))
+    assert np.all(np.abs(zs.std(axis=0) - 1.0) < 0.12)
+    assert abs(zs[gone, 1].std() - 1.0) < 0.2                  # the borrowed component too
+    assert not post.observed[gone, 1].any() and post.usable.all()
+
+
+def test_missing_component_is_the_population_conditioned_on_the_rest():
+    z, est, cov, _ = _procedure(n=200)
+    pop = fit_population(est, cov, ["a", "b", "c"])
+    one = np.array([[2e-4, np.nan, 12.0]])
+    c = np.full((1, 3, 3), np.nan)
+    c[0, [0, 2], [0, 2]] = 1e-12 * one[0, [0, 2]] ** 2        # (a, c) known exactly
+    c[0, 0, 2] = c[0, 2, 0] = 0.0
+    post = posteriors(pop, one, c)
+    S, m = pop.cov, pop.mean
+    known = np.log(one[0, [0, 2]])
+    Sk = S[np.ix_([0, 2], [0, 2])]
+    expect = m[1] + S[1, [0, 2]] @ np.linalg.solve(Sk, known - m[[0, 2]])
+    var = S[1, 1] - S[1, [0, 2]] @ np.linalg.solve(Sk, S[[0, 2], 1])
+    np.testing.assert_allclose(post.mean[0, 1], expect, rtol=1e-6)
+    np.testing.assert_allclose(post.cov[0, 1, 1], var, rtol=1e-4)
+    np.testing.assert_allclose(post.mean[0, [0, 2]], known, atol=1e-5)
+
+
+def test_non_identifiable_application_borrows_and_stays_flagged():
+    _, est, cov, gone = _procedure(n=60, seed=4)
+    names = ("a", "b", "c")
+    records = []
+    for i in range(est.shape[0]):
+        status = "non-identifiable" if gone[i] else "ok"
+        rec = AppRecord("m", i + 1, status, "b not determined by the data" if gone[i] else "",
+                        params=dict(zip(names, est[i])), covariance=cov[i])
+        records.append(rec)
+    records.append(AppRecord("m", 99, "failed", "only 3 samples (need >= 20)", params=dict.fromkeys(names, np.nan)))
+    entry = pool_records(records, names)
+    assert entry["available"] and entry["space"] == "parameters"
+    assert entry["n_borrowing"] == int(gone.sum()) > 5 and entry["n_left_out"] == 0
+    for i, (rec, g) in enumerate(zip(records, gone)):
+        assert rec.usable
+        if g:
+            assert rec.status == "non-identifiable" and rec.borrowed == ("b",)
+            assert "partial pooling" in rec.reason and np.isfinite(rec.params["b"])
+            assert 0.5 < rec.params["b"] / np.exp(MEAN[1]) < 2.0
+        else:
+            assert rec.params["b"] == est[i, 1] and not rec.borrowed   # own estimate kept
+    assert not records[-1].usable and records[-1].posterior is None
