@@ -11,7 +11,9 @@ Columns: applications not determining every parameter (``non-id``); the truth; t
 rule (non-identifiable applications dropped, nominal verdicts of the rest); the nominal
 verdicts of all applications (borrowing ones at their posterior median); P(stable) as the
 mean over all applications of P(stable | data of the application) from posterior draws
-(the study's ``results.MODEL.pooling.p_stable.expected``); the same over the borrowing
+(the study's ``results.MODEL.pooling.p_stable.expected``) and its standard deviation given
+the data (``sd`` = sqrt(sum p_i (1 - p_i)) / n: how far the realised share of the truth may
+lie from it); the same over the borrowing
 applications alone against their truth. The last rows: mean error, mean |error| and the
 largest |error| over the seeds.
 
@@ -77,11 +79,18 @@ def one_seed(seed: int, folder: Path, procedure: Path, n_apps: int, model_error:
     ok = np.array([r.status == "ok" for r in ms.records])
     borrowed = np.array([bool(r.borrowed) for r in ms.records])
     used = np.isfinite(ms.nominal)
-    p_i = ms.columns["p_stable_given_data"]
     pool = ms.summary["pooling"]
+    if not pool.get("available"):
+        nan = float("nan")
+        return {"seed": seed, "n": len(ms.records), "non_id": int(np.sum(~ok)), "used": int(used.sum()),
+                "truth": float(stable.mean()), "dropped": float(np.mean(ms.nominal[ok & used] < 0)),
+                "nominal": float(np.mean(ms.nominal[used] < 0)), "expected": nan, "sd": nan, "truth_b": nan,
+                "expected_b": nan, "seconds": seconds, "reason": pool.get("reason", "")}
+    p_i = ms.columns["p_stable_given_data"]
     return {"seed": seed, "n": len(ms.records), "non_id": int(np.sum(~ok)), "used": int(used.sum()),
             "truth": float(stable.mean()), "dropped": float(np.mean(ms.nominal[ok & used] < 0)),
             "nominal": float(np.mean(ms.nominal[used] < 0)), "expected": float(pool["p_stable"]["expected"]),
+            "sd": float(pool["p_stable"]["sd"]),
             "truth_b": float(stable[borrowed].mean()) if borrowed.any() else float("nan"),
             "expected_b": float(np.mean(p_i[borrowed])) if borrowed.any() else float("nan"),
             "seconds": seconds}
@@ -101,21 +110,31 @@ def main() -> int:
         print(f"drags, {args.applications} applications, ramp-in from {args.ramp_start:g} of the set force, "
               f"model-error process {args.model_error}")
         print("| seed | non-id | used | truth | dropped (former) | nominal, all | **P(stable) = mean P(stable|data)** "
-              "| borrowing: truth / mean P | study s |")
-        print("|---|---|---|---|---|---|---|---|---|")
+              "| its sd | borrowing: truth / mean P | study s |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
         for seed in _seeds(args.seeds):
             r = one_seed(seed, folder, procedure, args.applications, args.model_error == "on")
             rows.append(r)
             print(f"| {seed} | {r['non_id']} of {r['n']} | {r['used']} | {r['truth']:.3f} | {r['dropped']:.3f} | "
-                  f"{r['nominal']:.3f} | **{r['expected']:.3f}** | {r['truth_b']:.3f} / {r['expected_b']:.3f} | "
-                  f"{r['seconds']:.1f} |", flush=True)
+                  f"{r['nominal']:.3f} | **{r['expected']:.3f}** | {r['sd']:.3f} | "
+                  f"{r['truth_b']:.3f} / {r['expected_b']:.3f} | "
+                  f"{r['seconds']:.1f} |" + (f" pooling not available: {r['reason']}" if r.get("reason") else ""),
+                  flush=True)
     truth = np.array([r["truth"] for r in rows])
     for label, key in (("dropped (former)", "dropped"), ("nominal, all", "nominal"),
                        ("mean P(stable|data)", "expected")):
         e = np.array([r[key] for r in rows]) - truth
+        e = e[np.isfinite(e)]
+        if not e.size:
+            continue
         print(f"{label}: error mean {e.mean():+.4f} (s.e. {e.std(ddof=1) / np.sqrt(e.size):.4f}), "
               f"mean |error| {np.abs(e).mean():.4f}, largest |error| {np.abs(e).max():.4f}, "
               f"seeds within 0.02: {int(np.sum(np.abs(e) <= 0.02))} of {e.size}")
+    e = np.array([r["expected"] for r in rows]) - truth
+    z = e / np.array([r["sd"] for r in rows])
+    z = z[np.isfinite(z)]
+    print(f"mean P(stable|data) against its own sd: RMS z {np.sqrt(np.mean(z ** 2)):.2f}, "
+          f"|error| <= 2 sd in {int(np.sum(np.abs(z) <= 2))} of {z.size}")
     share = np.mean([r["used"] / r["n"] for r in rows])
     print(f"applications contributing: {100 * share:.1f} %")
     return 0

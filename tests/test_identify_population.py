@@ -82,3 +82,19 @@ def test_non_identifiable_application_borrows_and_stays_flagged():
         else:
             assert rec.params["b"] == est[i, 1] and not rec.borrowed   # own estimate kept
     assert not records[-1].usable and records[-1].posterior is None
+
+
+def test_no_borrowing_when_most_applications_do_not_determine_the_law():
+    _, est, cov, _ = _procedure(n=40, seed=5, missing=0.0)
+    names = ("a", "b", "c")
+    records = []
+    for i in range(40):
+        gone = i >= 10                                   # 30 of 40 without b
+        x, c = est[i].copy(), cov[i].copy()
+        if gone:
+            x[1], c[1, :], c[:, 1] = np.nan, np.nan, np.nan
+        records.append(AppRecord("m", i + 1, "non-identifiable" if gone else "ok", "", params=dict(zip(names, x)),
+                                 covariance=c))
+    entry = pool_records(records, names)
+    assert not entry["available"] and "only 10 of 40" in entry["reason"]
+    assert sum(r.usable for r in records) == 10 and not any(r.borrowed for r in records)

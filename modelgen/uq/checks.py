@@ -140,9 +140,9 @@ def extremes_check(ms, s: np.ndarray, backend: str) -> tuple[dict, extremes.Extr
     lo = np.full((ms.nominal.size, ms.grid.dim), np.nan)
     hi = np.full_like(lo, np.nan)
     for i, (rec, ok) in enumerate(zip(ms.records, usable)):
-        if ok:
-            lo[i] = [rec.bands[b][0] for b in bands]
-            hi[i] = [rec.bands[b][1] for b in bands]
+        if ok:   # an application borrowing from the population has no band: zero width
+            lo[i] = [rec.bands.get(b, (0.0, 0.0))[0] for b in bands]
+            hi[i] = [rec.bands.get(b, (0.0, 0.0))[1] for b in bands]
     values = np.where(usable[:, None], ms.values, np.nan)
     lo, hi = np.where(usable[:, None], lo, 0.0), np.where(usable[:, None], hi, 0.0)
     check = extremes.refine_extremes(objective, lo, hi, ms.grid, values)

@@ -26,6 +26,13 @@ METHOD = ("random-effects model of the per-application parameters (log where pos
           "the population; P(stable | data) per application from draws of its posterior")
 
 
+#: a population is only fitted when at least this many, and this share, of the entering
+#: applications determine every parameter themselves: borrowing is for the exceptions, not
+#: a way to use a law that most applications do not support
+MIN_COMPLETE = 5
+MIN_COMPLETE_SHARE = 0.5
+
+
 def _enters(rec) -> bool:
     return rec.status in ("ok", "non-identifiable")
 
@@ -107,6 +114,12 @@ def pool_records(records: list, names: tuple, library=None) -> dict:
         labels, log = list(names), None
     if not enter.any():
         return {"available": False, "reason": "no application's fit gives a parameter covariance", **base}
+    n_ok = sum(r.status == "ok" for r in records)
+    if n_ok < max(MIN_COMPLETE, MIN_COMPLETE_SHARE * int(enter.sum())):
+        return {"available": False, **base,
+                "reason": f"population not determined: only {n_ok} of {int(enter.sum())} applications determine "
+                          f"every parameter (need >= {MIN_COMPLETE} and >= {MIN_COMPLETE_SHARE:.0%}); the law does "
+                          "not describe most applications, nothing is borrowed"}
     var = np.einsum("kii->ki", C)
     with np.errstate(invalid="ignore"):
         pooled = np.sum(np.isfinite(x) & np.isfinite(var) & (var > 0), axis=0) >= 2
@@ -245,6 +258,10 @@ def stability_probabilities(ms, s: np.ndarray, backend: str, seed, n_draws: int)
     borrowed = np.array([bool(r.borrowed) for r in ms.records])
     entry = {"p_stable": {
         "expected": float(np.nanmean(verdict[usable])) if usable.any() else float("nan"),
+        # sd of the realised share of stable applications given every application's data
+        # (independent applications): sqrt(sum p_i (1 - p_i)) / n
+        "sd": float(np.sqrt(np.nansum(verdict[usable] * (1 - verdict[usable]))) / usable.sum())
+        if usable.any() else float("nan"),
         "nominal": float(np.mean(ms.nominal[usable] < 0)) if usable.any() else float("nan"),
         "borrowing_expected": float(np.nanmean(verdict[usable & borrowed])) if (usable & borrowed).any() else None,
         "n_applications": int(usable.sum()), "n_with_posterior": int((has & usable).sum()),
