@@ -425,7 +425,9 @@ class _Collector:
             if not chosen.support:
                 notes[state] = (f"no support of up to {settings.max_terms} terms has coefficients that agree "
                                 f"across the {pool.n_applications} pooled applications (consistency >= "
-                                f"{settings.consistency:g}); per-application terms reported")
+                                f"{settings.consistency:g}): the data's {state}' is not a sparse polynomial of "
+                                f"degree <= {settings.degree} in the library's variables (outside the library, "
+                                "or not excited); per-application terms reported")
         return structure, notes
 
 

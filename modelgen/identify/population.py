@@ -216,7 +216,7 @@ def fit_population(estimates, covariances, names=None, log=None, max_iter: int =
         r = np.concatenate([m1 - mean, (c1 - cov).ravel()])
         v = np.concatenate([m2 - 2 * m1 + mean, (c2 - 2 * c1 + cov).ravel()])
         nv = float(np.linalg.norm(v))
-        best_m, best_c = m2, c2
+        best_m, best_c, best_ll = m2, c2, None
         if nv > 0:
             a = -float(np.linalg.norm(r)) / nv
             if a < -1.0:
@@ -226,9 +226,10 @@ def fit_population(estimates, covariances, names=None, log=None, max_iter: int =
                 if np.all(np.linalg.eigvalsh(ce) > 0):
                     me, ce = step(me, ce)
                     it += 1
-                    if _marginal_log_likelihood(y, Cz, obs, me, ce) >= _marginal_log_likelihood(y, Cz, obs, m2, c2):
-                        best_m, best_c = me, ce
-        new_loglik = _marginal_log_likelihood(y, Cz, obs, best_m, best_c)
+                    ll_e = _marginal_log_likelihood(y, Cz, obs, me, ce)
+                    ll_2 = _marginal_log_likelihood(y, Cz, obs, m2, c2)
+                    best_m, best_c, best_ll = (me, ce, ll_e) if ll_e >= ll_2 else (m2, c2, ll_2)
+        new_loglik = best_ll if best_ll is not None else _marginal_log_likelihood(y, Cz, obs, best_m, best_c)
         sd = np.sqrt(np.diag(best_c))
         change = max(np.max(np.abs(best_m - mean) / sd), np.max(np.abs(best_c - cov) / np.outer(sd, sd)))
         mean, cov = best_m, best_c
