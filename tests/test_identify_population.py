@@ -98,3 +98,45 @@ def test_no_borrowing_when_most_applications_do_not_determine_the_law():
     entry = pool_records(records, names)
     assert not entry["available"] and "only 10 of 40" in entry["reason"]
     assert sum(r.usable for r in records) == 10 and not any(r.borrowed for r in records)
+
+
+class _Rate:
+    size = 1
+
+
+class _Library:
+    """Two rates, one coefficient each: a = c0, b = c1 / c0 (a parameter map like a law's)."""
+
+    rates = (_Rate(), _Rate())
+
+    def to_parameters(self, coefficients):
+        c0, c1 = coefficients[0][..., 0], coefficients[1][..., 0]
+        return np.stack([c0, c1 / c0], axis=-1)
+
+
+def test_coefficient_space_pooling_borrows_the_undetermined_direction():
+    rng = np.random.default_rng(7)
+    n = 80
+    a = 2.0 * np.exp(0.1 * rng.standard_normal(n))
+    b = 3.0 * np.exp(0.1 * rng.standard_normal(n))
+    c = np.column_stack([a, a * b])
+    sd = np.column_stack([0.02 * a, 0.02 * a * b])
+    vague = np.arange(n) < 12                          # c1 not determined: sd 100 x its value
+    sd[vague, 1] = 100.0 * c[vague, 1]
+    est = c + sd * rng.standard_normal((n, 2))
+    records = []
+    for i in range(n):
+        cov = np.diag(sd[i] ** 2)
+        params = {"a": est[i, 0], "b": np.nan if vague[i] else est[i, 1] / est[i, 0]}
+        records.append(AppRecord("m", i + 1, "non-identifiable" if vague[i] else "ok", "", params=params,
+                                 covariance=np.diag([sd[i, 0] ** 2, np.nan if vague[i] else 1e-4]),
+                                 likelihood={"space": "coefficients", "estimate": est[i], "covariance": cov}))
+    entry = pool_records(records, ("a", "b"), _Library())
+    assert entry["available"] and entry["space"] == "coefficients" and entry["n_borrowing"] == 12
+    borrowed_b = np.array([r.params["b"] for r in records[:12]])
+    # b comes from the population (b ~ 3 +- 10 %), a stays the application's own (2 % error)
+    assert np.all(np.abs(borrowed_b / 3.0 - 1.0) < 0.35)
+    np.testing.assert_allclose([r.params["a"] for r in records[:12]], a[:12], rtol=0.08)
+    post = records[0].posterior
+    assert post["space"] == "coefficients" and post["params_cov"].shape == (2, 2)
+    assert np.sqrt(post["params_cov"][1, 1]) / borrowed_b[0] > 0.05     # the population's spread, not 2 %

@@ -89,9 +89,14 @@ def test_failed_application_is_kept_and_excluded(baseline):
     bridged = [r for r in rows if r["application"] == str(BRIDGED_APP)]
     assert [(r["status"], r["n_bridged"]) for r in bridged] == [("ok", "10"), ("ok", "10")]
     for name, r in summary["results"].items():
-        failed = [row for row in rows if row["model"] == name and row["status"] != "ok"]
+        # non-identifiable applications borrow from the population (partial pooling): used, still flagged
+        borrowing = [row for row in rows if row["model"] == name and row["status"] == "non-identifiable"]
+        for row in borrowing:
+            assert row["borrowed"] and "partial pooling" in row["reason"] and row["max_re_nominal"] != ""
+        assert r.get("pooling", {}).get("n_borrowing", 0) == len(borrowing)
+        failed = [row for row in rows if row["model"] == name and row["status"] not in ("ok", "non-identifiable")]
         assert r["n_failed"] == len(failed) >= 1
-        ok = [row for row in rows if row["model"] == name and row["status"] == "ok"]
+        ok = [row for row in rows if row["model"] == name and row["status"] in ("ok", "non-identifiable")]
         assert r["n_applications"] == len(ok)
         stable = np.mean([float(row["max_re_nominal"]) < 0 for row in ok])
         assert r["p_stable"]["nominal"] == pytest.approx(stable)
