@@ -110,3 +110,22 @@ def test_fit_discover_writes_terms_per_application(stops, tmp_path):
     assert main(["fit", "--out", str(tmp_path), "--discover", "--discover-pool", "blocks"]) == 2
     alone = discover_procedure(stops[:3], registry.model("hoffmann_ostermeyer").law, settings={"pool": "none"})
     assert alone.structure == {} and all(d.source == {"mu": "application", "T_p": "application"} for d in alone)
+
+
+def test_negative_control_a_stribeck_truth_is_outside_the_library(tmp_path):
+    """Stop brakings whose coefficient is a Stribeck curve of the speed: no polynomial rate
+    of (mu, T_p, r) has coefficients that agree across them, and discovery says so instead
+    of returning the Ostermeyer (or any) structure for mu'."""
+    from pathlib import Path
+
+    import modelgen
+    from modelgen.data import open_procedure, synthesize
+
+    law = str(Path(modelgen.__file__).parent / "models" / "stribeck.toml")
+    path = tmp_path / "stribeck.parquet"
+    synthesize(path, n_applications=16, seed=1, law=law, scatter=0.1, schedule="stops", duration=12.0)
+    found = discover_procedure(open_procedure(path), registry.model("hoffmann_ostermeyer").law)
+    assert found.structure["mu"].n_applications == 16
+    assert found.found("mu") is None and found.matches_law is None
+    assert "outside the library" in found.notes["mu"]
+    assert not any(d.matches_law for d in found.applications)
