@@ -154,7 +154,8 @@ def test_table_max_re_matches_the_evaluator(baseline):
     import modelgen
 
     _, summary, text = baseline
-    rows = [r for r in csv.DictReader(text.splitlines()) if r["status"] == "ok"]
+    # used: fitted, or borrowing undetermined parameters from the population (partial pooling)
+    rows = [r for r in csv.DictReader(text.splitlines()) if r["max_re_nominal"] != ""]
     coul = [r for r in rows if r["model"] == "hoffmann_coulomb"]
     ev = modelgen.load_model("hoffmann_coulomb").evaluator("auto")
     for key, col in (("mu_mean", "max_re_nominal"), ("mu_min", "max_re_min"), ("mu_max", "max_re_max")):
@@ -180,8 +181,8 @@ def test_decomposition_adds_up_and_the_headline_says_which_part_is_which(baselin
     assert d["mu_definition"] + d["friction_dynamics"] == pytest.approx(d["total"], abs=1e-9)
     # per application on the common set: Coulomb at its mean COF, Coulomb at mu_0, the dynamic law
     rows = {(r["model"], r["application"]): r for r in csv.DictReader(text.splitlines())}
-    apps = sorted({a for (m, a), r in rows.items() if r["status"] == "ok"
-                   and all(rows[(k, a)]["status"] == "ok" for k in d["models"])}, key=int)
+    apps = sorted({a for (m, a), r in rows.items() if r["max_re_nominal"] != ""
+                   and all(rows[(k, a)]["max_re_nominal"] != "" for k in d["models"])}, key=int)
     assert len(apps) == d["n_common"]
     own = np.array([float(rows[("hoffmann_coulomb", a)]["max_re_nominal"]) < 0 for a in apps])
     frozen = np.array([float(rows[("hoffmann_ostermeyer", a)]["max_re_frozen"]) < 0 for a in apps])

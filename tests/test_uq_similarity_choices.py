@@ -97,7 +97,7 @@ def _run(data, out, *extra):
     assert code == 0
     summary = json.loads((out / "summary.json").read_text())
     with open(out / "applications.csv") as fh:
-        rows = [r for r in csv.DictReader(fh) if r["model"] == "hoffmann_ostermeyer" and r["status"] == "ok"]
+        rows = [r for r in csv.DictReader(fh) if r["model"] == "hoffmann_ostermeyer" and r["max_re_nominal"] != ""]
     return summary, rows
 
 
@@ -159,7 +159,8 @@ def test_extremes_objective_reproduces_the_grid_refits(tiny):
     for ms in result.models.values():
         objective, reason = checks.refit_objective(ms, ms.scale, "auto")
         assert objective is not None, reason
-        apps = np.flatnonzero(np.isfinite(ms.nominal))
+        # applications borrowing from the population have no band and no refit data
+        apps = np.array([i for i in np.flatnonzero(np.isfinite(ms.nominal)) if not ms.records[i].borrowed])
         lo = np.array([[ms.records[i].bands[b][0] for b in ms.band_names()] for i in apps])
         hi = np.array([[ms.records[i].bands[b][1] for b in ms.band_names()] for i in apps])
         shifts = np.stack([ms.grid.shifts(np.minimum(a, 0), np.maximum(b, 0)) for a, b in zip(lo, hi)])
