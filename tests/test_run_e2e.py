@@ -89,9 +89,14 @@ def test_failed_application_is_kept_and_excluded(baseline):
     bridged = [r for r in rows if r["application"] == str(BRIDGED_APP)]
     assert [(r["status"], r["n_bridged"]) for r in bridged] == [("ok", "10"), ("ok", "10")]
     for name, r in summary["results"].items():
-        failed = [row for row in rows if row["model"] == name and row["status"] != "ok"]
+        # non-identifiable applications borrow from the population (partial pooling): used, still flagged
+        borrowing = [row for row in rows if row["model"] == name and row["status"] == "non-identifiable"]
+        for row in borrowing:
+            assert row["borrowed"] and "partial pooling" in row["reason"] and row["max_re_nominal"] != ""
+        assert r.get("pooling", {}).get("n_borrowing", 0) == len(borrowing)
+        failed = [row for row in rows if row["model"] == name and row["status"] not in ("ok", "non-identifiable")]
         assert r["n_failed"] == len(failed) >= 1
-        ok = [row for row in rows if row["model"] == name and row["status"] == "ok"]
+        ok = [row for row in rows if row["model"] == name and row["status"] in ("ok", "non-identifiable")]
         assert r["n_applications"] == len(ok)
         stable = np.mean([float(row["max_re_nominal"]) < 0 for row in ok])
         assert r["p_stable"]["nominal"] == pytest.approx(stable)
@@ -149,7 +154,8 @@ def test_table_max_re_matches_the_evaluator(baseline):
     import modelgen
 
     _, summary, text = baseline
-    rows = [r for r in csv.DictReader(text.splitlines()) if r["status"] == "ok"]
+    # used: fitted, or borrowing undetermined parameters from the population (partial pooling)
+    rows = [r for r in csv.DictReader(text.splitlines()) if r["max_re_nominal"] != ""]
     coul = [r for r in rows if r["model"] == "hoffmann_coulomb"]
     ev = modelgen.load_model("hoffmann_coulomb").evaluator("auto")
     for key, col in (("mu_mean", "max_re_nominal"), ("mu_min", "max_re_min"), ("mu_max", "max_re_max")):
@@ -175,8 +181,8 @@ def test_decomposition_adds_up_and_the_headline_says_which_part_is_which(baselin
     assert d["mu_definition"] + d["friction_dynamics"] == pytest.approx(d["total"], abs=1e-9)
     # per application on the common set: Coulomb at its mean COF, Coulomb at mu_0, the dynamic law
     rows = {(r["model"], r["application"]): r for r in csv.DictReader(text.splitlines())}
-    apps = sorted({a for (m, a), r in rows.items() if r["status"] == "ok"
-                   and all(rows[(k, a)]["status"] == "ok" for k in d["models"])}, key=int)
+    apps = sorted({a for (m, a), r in rows.items() if r["max_re_nominal"] != ""
+                   and all(rows[(k, a)]["max_re_nominal"] != "" for k in d["models"])}, key=int)
     assert len(apps) == d["n_common"]
     own = np.array([float(rows[("hoffmann_coulomb", a)]["max_re_nominal"]) < 0 for a in apps])
     frozen = np.array([float(rows[("hoffmann_ostermeyer", a)]["max_re_frozen"]) < 0 for a in apps])

@@ -1,0 +1,142 @@
+"""Partial pooling (modelgen.identify.population, modelgen.uq.pooled): the population is
+recovered from noisy, incomplete estimates; a posterior is the closed-form Gaussian
+conditioning; an application that does not determine a parameter borrows it, stays
+flagged and is used."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from modelgen.identify.population import fit_population, pool, posteriors
+from modelgen.uq.pooled import pool_records
+from modelgen.uq.tasks import AppRecord
+
+MEAN = np.log([1e-4, 3000.0, 10.0])
+COV = np.array([[0.04, 0.01, 0.0], [0.01, 0.02, 0.005], [0.0, 0.005, 0.01]])
+
+
+def _procedure(n=300, seed=1, missing=0.3):
+    rng = np.random.default_rng(seed)
+    z = rng.multivariate_normal(MEAN, COV, n)
+    sd = np.array([0.1, 0.05, 0.1]) * rng.uniform(0.5, 2.0, (n, 1))
+    est = np.exp(z + sd * rng.standard_normal((n, 3)))
+    cov = np.array([np.diag((e * s) ** 2) for e, s in zip(est, sd)])       # delta method: sd of ln
+    gone = rng.random(n) < missing
+    est[gone, 1] = np.nan
+    cov[gone, 1, :] = np.nan
+    cov[gone, :, 1] = np.nan
+    return z, est, cov, gone
+
+
+def test_population_and_posteriors_are_calibrated():
+    z, est, cov, gone = _procedure()
+    pop, post = pool(est, cov, ["a", "b", "c"])
+    assert pop.converged and pop.log.all()
+    np.testing.assert_allclose(pop.mean, MEAN, atol=0.03)
+    np.testing.assert_allclose(np.sqrt(np.diag(pop.cov)), np.sqrt(np.diag(COV)), rtol=0.15)
+    # the estimation noise is removed: the raw spread of the estimates of a is much wider
+    assert np.var(np.log(est[:, 0])) > 1.2 * pop.cov[0, 0]
+    zs = (post.mean - z) / np.sqrt(np.einsum("kii->ki", post.cov))
+    assert np.all(np.abs(zs.std(axis=0) - 1.0) < 0.12)
+    assert abs(zs[gone, 1].std() - 1.0) < 0.2                  # the borrowed component too
+    assert not post.observed[gone, 1].any() and post.usable.all()
+
+
+def test_missing_component_is_the_population_conditioned_on_the_rest():
+    z, est, cov, _ = _procedure(n=200)
+    pop = fit_population(est, cov, ["a", "b", "c"])
+    one = np.array([[2e-4, np.nan, 12.0]])
+    c = np.full((1, 3, 3), np.nan)
+    c[0, [0, 2], [0, 2]] = 1e-12 * one[0, [0, 2]] ** 2        # (a, c) known exactly
+    c[0, 0, 2] = c[0, 2, 0] = 0.0
+    post = posteriors(pop, one, c)
+    S, m = pop.cov, pop.mean
+    known = np.log(one[0, [0, 2]])
+    Sk = S[np.ix_([0, 2], [0, 2])]
+    expect = m[1] + S[1, [0, 2]] @ np.linalg.solve(Sk, known - m[[0, 2]])
+    var = S[1, 1] - S[1, [0, 2]] @ np.linalg.solve(Sk, S[[0, 2], 1])
+    np.testing.assert_allclose(post.mean[0, 1], expect, rtol=1e-6)
+    np.testing.assert_allclose(post.cov[0, 1, 1], var, rtol=1e-4)
+    np.testing.assert_allclose(post.mean[0, [0, 2]], known, atol=1e-5)
+
+
+def test_non_identifiable_application_borrows_and_stays_flagged():
+    _, est, cov, gone = _procedure(n=60, seed=4)
+    names = ("a", "b", "c")
+    records = []
+    for i in range(est.shape[0]):
+        status = "non-identifiable" if gone[i] else "ok"
+        rec = AppRecord("m", i + 1, status, "b not determined by the data" if gone[i] else "",
+                        params=dict(zip(names, est[i])), covariance=cov[i])
+        records.append(rec)
+    records.append(AppRecord("m", 99, "failed", "only 3 samples (need >= 20)", params=dict.fromkeys(names, np.nan)))
+    entry = pool_records(records, names)
+    assert entry["available"] and entry["space"] == "parameters"
+    assert entry["n_borrowing"] == int(gone.sum()) > 5 and entry["n_left_out"] == 0
+    for i, (rec, g) in enumerate(zip(records, gone)):
+        assert rec.usable
+        if g:
+            assert rec.status == "non-identifiable" and rec.borrowed == ("b",)
+            assert "partial pooling" in rec.reason and np.isfinite(rec.params["b"])
+            assert 0.5 < rec.params["b"] / np.exp(MEAN[1]) < 2.0
+        else:
+            assert rec.params["b"] == est[i, 1] and not rec.borrowed   # own estimate kept
+    assert not records[-1].usable and records[-1].posterior is None
+
+
+def test_no_borrowing_when_most_applications_do_not_determine_the_law():
+    _, est, cov, _ = _procedure(n=40, seed=5, missing=0.0)
+    names = ("a", "b", "c")
+    records = []
+    for i in range(40):
+        gone = i >= 10                                   # 30 of 40 without b
+        x, c = est[i].copy(), cov[i].copy()
+        if gone:
+            x[1], c[1, :], c[:, 1] = np.nan, np.nan, np.nan
+        records.append(AppRecord("m", i + 1, "non-identifiable" if gone else "ok", "", params=dict(zip(names, x)),
+                                 covariance=c))
+    entry = pool_records(records, names)
+    assert not entry["available"] and "only 10 of 40" in entry["reason"]
+    assert sum(r.usable for r in records) == 10 and not any(r.borrowed for r in records)
+
+
+class _Rate:
+    size = 1
+
+
+class _Library:
+    """Two rates, one coefficient each: a = c0, b = c1 / c0 (a parameter map like a law's)."""
+
+    rates = (_Rate(), _Rate())
+
+    def to_parameters(self, coefficients):
+        c0, c1 = coefficients[0][..., 0], coefficients[1][..., 0]
+        return np.stack([c0, c1 / c0], axis=-1)
+
+
+def test_coefficient_space_pooling_borrows_the_undetermined_direction():
+    rng = np.random.default_rng(7)
+    n = 80
+    a = 2.0 * np.exp(0.1 * rng.standard_normal(n))
+    b = 3.0 * np.exp(0.1 * rng.standard_normal(n))
+    c = np.column_stack([a, a * b])
+    sd = np.column_stack([0.02 * a, 0.02 * a * b])
+    vague = np.arange(n) < 12                          # c1 not determined: sd 100 x its value
+    sd[vague, 1] = 100.0 * c[vague, 1]
+    est = c + sd * rng.standard_normal((n, 2))
+    records = []
+    for i in range(n):
+        cov = np.diag(sd[i] ** 2)
+        params = {"a": est[i, 0], "b": np.nan if vague[i] else est[i, 1] / est[i, 0]}
+        records.append(AppRecord("m", i + 1, "non-identifiable" if vague[i] else "ok", "", params=params,
+                                 covariance=np.diag([sd[i, 0] ** 2, np.nan if vague[i] else 1e-4]),
+                                 likelihood={"space": "coefficients", "estimate": est[i], "covariance": cov}))
+    entry = pool_records(records, ("a", "b"), _Library())
+    assert entry["available"] and entry["space"] == "coefficients" and entry["n_borrowing"] == 12
+    borrowed_b = np.array([r.params["b"] for r in records[:12]])
+    # b comes from the population (b ~ 3 +- 10 %), a stays the application's own (2 % error)
+    assert np.all(np.abs(borrowed_b / 3.0 - 1.0) < 0.35)
+    np.testing.assert_allclose([r.params["a"] for r in records[:12]], a[:12], rtol=0.08)
+    post = records[0].posterior
+    assert post["space"] == "coefficients" and post["params_cov"].shape == (2, 2)
+    assert np.sqrt(post["params_cov"][1, 1]) / borrowed_b[0] > 0.05     # the population's spread, not 2 %
