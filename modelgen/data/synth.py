@@ -309,17 +309,18 @@ class _Generator:
             columns["temperature"] = self.disc[self.offsets[apps][:, None] + np.minimum(k, last)]
         return [columns[self.spec.inputs[name]] for name in self.law.inputs]
 
-    def _integrate(self, law, params, first, temperature_index, inputs):
+    def _integrate(self, law, params, first, temperature_index, inputs, evolving=()):
         from . import truthlaw
 
         plan = self.plan
         integ = truthlaw.Integrator(law, plan.n_samples, plan.dt, params, inputs)
+        pause_map = truthlaw.PauseMap(integ, evolving, self._rest_inputs) if evolving else None
         total = int(self.offsets[-1])
         store = [np.empty(total) for _ in law.states]
         one_sweep = not law.linear or len(law.states) * (len(law.states) + 1) * total * 8 <= ONE_SWEEP_BYTES
         starts = truthlaw.carry_over(integ, first, plan.pause, temperature_index, self.spec.rig.ambient,
                                      self.spec.rig.pause_cooling_rate, store=store if one_sweep else None,
-                                     offsets=self.offsets)
+                                     offsets=self.offsets, pause_map=pause_map)
         if not one_sweep:
             integ.sweep(np.arange(plan.n), [s[None, :] for s in starts],
                         store=[v[None, :] for v in store], offsets=self.offsets)
@@ -343,7 +344,16 @@ class _Generator:
         integ = truthlaw.Integrator(law, self.plan.n_samples, self.plan.dt, self.params, self._inputs)
         guess = [fixed.get(i, 1.0) for i in range(len(names))]
         first = integ.steady_state(0, fixed, guess) if len(fixed) < len(names) else np.array(guess)
-        return self._integrate(law, self.params, first, t_index, self._inputs)
+        evolving = [i for i, state in enumerate(spec.law.states) if state.pause == "law" and i != t_index]
+        return self._integrate(law, self.params, first, t_index, self._inputs, evolving)
+
+    def _rest_inputs(self, i: int) -> list:
+        """The law's inputs in the pause after application ``i`` (0-based): normal force and
+        speed zero, any other input (the disc temperature) at its last loaded value."""
+        last = self.plan.n_samples[i:i + 1] - 1
+        values = self._inputs(np.array([i]), last)
+        return [0.0 if self.spec.inputs[name] in ("normal_force", "velocity") else float(np.ravel(v)[0])
+                for name, v in zip(self.law.inputs, values)]
 
     # ----------------------------------------------------------------- chunks
 

@@ -18,8 +18,11 @@ parameter is an array over applications), stepping from sample to sample:
   order; every sample step is cut into sub-steps chosen by step doubling so that the
   stored states agree with twice as many sub-steps to :data:`NONLINEAR_RTOL`.
 
-Between applications a law's states are carried over (frozen while not sliding; the
-state that is the temperature cools towards ambient in the pause). The start states of
+Between applications a law's states are carried over: frozen while not sliding, except
+the state that is the temperature (it cools towards ambient in the pause) and states
+declared ``pause = "law"`` in the law file, which follow the law's own rate with the
+sliding inputs at rest (the ageing law of rate-and-state friction heals: theta grows by
+the hold time). The start states of
 all applications follow from each application's end map: exact affine maps for linear
 laws (one sweep with unit start states), Newton iterations on the chain of end maps
 with finite-difference Jacobians for nonlinear laws.
@@ -479,13 +482,51 @@ class Integrator:
                         source=self.law.source)
 
 
+class PauseMap:
+    """What the states do in a pause: the states ``evolving`` (indices) follow the law's
+    rates with the inputs at rest (``rest(i)``: the inputs of the pause after application i,
+    a list of floats in the law's input order), the others stay frozen.
+
+    Integrated by :data:`PAUSE_SUBSTEPS` exponential Rosenbrock-Euler steps — exact for a
+    law linear in its states (the inputs are constant in a pause): the ageing law
+    ``theta' = 1 - v_r theta / D_c`` at rest gives ``theta + pause``.
+    """
+
+    def __init__(self, integrator: Integrator, evolving, rest):
+        self.integrator, self.evolving, self.rest = integrator, tuple(evolving), rest
+
+    def __call__(self, i: int, x: np.ndarray, pause: float) -> np.ndarray:
+        if not self.evolving or pause <= 0:
+            return x
+        law = self.integrator.law
+        n = len(law.states)
+        p = self.integrator._p(np.array([i]), shape_tail=0)
+        u = [np.array([float(v)]) for v in self.rest(i)]
+        y = [np.array([float(v)]) for v in x]
+        steps = 1 if law.linear else PAUSE_SUBSTEPS
+        for _ in range(steps):
+            f, J = law.rates_and_jacobian(y, u, p)
+            f = [np.broadcast_to(f[k], (1,)) if k in self.evolving else None for k in range(n)]
+            J = [[None if (k not in self.evolving or e is None) else np.broadcast_to(e, (1,)) for e in J[k]]
+                 for k in range(n)]
+            F = phi_step(J, f, pause / steps)
+            y = [yi if Fi is None else yi + Fi for yi, Fi in zip(y, F)]
+        return np.array([float(v[0]) for v in y])
+
+
+#: sub-steps of a pause for a law nonlinear in its states
+PAUSE_SUBSTEPS = 64
+
+
 def carry_over(integrator: Integrator, first, pause, temperature_index, ambient: float,
-               cooling_rate: float, store=None, offsets=None, max_iterations: int = 12) -> np.ndarray:
+               cooling_rate: float, store=None, offsets=None, max_iterations: int = 12,
+               pause_map: PauseMap | None = None) -> np.ndarray:
     """Start states (n_states, n_apps) of every application.
 
     ``first``: start state of application 1 (n,); after application i its end state
     carries over, the state ``temperature_index`` (or None) cooling towards ``ambient``
-    at ``cooling_rate`` 1/s during ``pause[i]`` s; the other states stay frozen.
+    at ``cooling_rate`` 1/s during ``pause[i]`` s; the states of ``pause_map`` follow the
+    law at rest (healing), the other states stay frozen.
     With ``store`` (n flat arrays) and ``offsets`` the trajectories from these starts are
     written from the same sweeps: for a linear law by superposition of the input response
     and the responses to unit start states (one sweep), for a nonlinear law from the last
@@ -502,7 +543,7 @@ def carry_over(integrator: Integrator, first, pause, temperature_index, ambient:
         columns = [np.empty((n + 1 if linear else 1, int(offsets[-1]))) for _ in range(n)]
     for _ in range(1 if linear else max_iterations):
         c, jac = _end_maps(integrator, guess, columns, offsets)
-        starts = _chain(first, c, jac, guess, temperature_index, ambient, cool)
+        starts = _chain(first, c, jac, guess, temperature_index, ambient, cool, pause, pause_map)
         if linear:
             guess = starts
             break
@@ -546,7 +587,7 @@ def _end_maps(integrator: Integrator, guess, columns, offsets):
     return c, (ends[:, 1:, :] - c[:, None, :]) / step[None, :, None]
 
 
-def _chain(first, c, jac, guess, temperature_index, ambient, cool):
+def _chain(first, c, jac, guess, temperature_index, ambient, cool, pause=None, pause_map=None):
     """Start states along the procedure from the linearised end maps and the pause map."""
     n, n_apps = c.shape
     starts = np.empty((n, n_apps))
@@ -554,6 +595,8 @@ def _chain(first, c, jac, guess, temperature_index, ambient, cool):
     for i in range(n_apps):
         starts[:, i] = x
         x = c[:, i] + jac[:, :, i] @ (x - guess[:, i])
+        if pause_map is not None and i + 1 < n_apps:
+            x = pause_map(i, x, float(pause[i]))
         if temperature_index is not None:
             x[temperature_index] = ambient + (x[temperature_index] - ambient) * cool[i]
     return starts

@@ -26,8 +26,11 @@ import numpy as np
 
 from . import bands as _bands
 from . import library as _library
-from .base import Estimator, downsample
+from . import tvr as _tvr
+from .base import Estimator, _weights, downsample
+from .covariance import sandwich
 from .gauss_newton import correlation_time
+from .noise import equation_error_meat
 
 __all__ = ["EquationError", "ShiftedRefit", "BatchRefit"]
 
@@ -133,8 +136,8 @@ class BatchRefit:
 
 
 def _regress(lib, j: int, values: dict, target: np.ndarray, rows: slice, rcond: float):
-    """Least squares of one rate: coefficients (k,), covariance (k, k) (residual variance
-    inflated by the residuals' correlation time), indices of terms in exactly-degenerate
+    """Least squares of one rate: coefficients (k,), the regression (library rows (m, k),
+    residuals (m,)) for the joint covariance, indices of terms in exactly-degenerate
     directions, diagnostics."""
     Theta = lib.evaluate(values, j)[rows]
     y = target[rows]
@@ -149,12 +152,7 @@ def _regress(lib, j: int, values: dict, target: np.ndarray, rows: slice, rcond: 
     for i in np.nonzero(~good)[0]:
         flagged |= set(np.nonzero(np.abs(Vt[i]) > 0.1)[0].tolist())
     resid = y - Theta @ xi
-    dof = max(y.size - Theta.shape[1], 1)
     tau = correlation_time(resid)
-    sigma2 = float(resid @ resid) / dof * tau
-    V = Vt[good]
-    cov = sigma2 * (V.T / s[good] ** 2) @ V
-    cov = cov / norms[:, None] / norms[None, :]
     ss = float(np.sum((y - y.mean()) ** 2))
     diag = {
         "condition": float(s[0] / s[-1]) if s[-1] > 0 else float("inf"),
@@ -162,19 +160,34 @@ def _regress(lib, j: int, values: dict, target: np.ndarray, rows: slice, rcond: 
         "rmse": float(np.sqrt(np.mean(resid**2))),
         "correlation_time": tau,
     }
-    return xi, cov, flagged, diag
+    return xi, (Theta, resid), flagged, diag
 
 
-def _parameter_covariance(lib, coefs: list, covs: list) -> tuple[np.ndarray, np.ndarray]:
+def coefficient_covariance(regressions: list, samples: np.ndarray, rcond: float, meat=None) -> np.ndarray:
+    """Joint covariance (K, K) of the coefficients of every rate: the sandwich of
+    :func:`.covariance.sandwich` over the stacked regressions (block-diagonal library,
+    residuals of all rates), with ``meat`` the scores' covariance from the sensor noise
+    (:func:`.noise.equation_error_meat`) — or, without it, the Newey–West estimate with
+    the rates' rows at one sample forming one score. ``regressions``: (Theta (m, k_j),
+    resid (m,)) per rate on the same ``samples`` (m,)."""
+    sizes = [T.shape[1] for T, _ in regressions]
+    m = samples.size
+    J = np.zeros((m * len(regressions), sum(sizes)))
+    o = 0
+    for j, (T, _) in enumerate(regressions):
+        J[j * m:(j + 1) * m, o:o + T.shape[1]] = T
+        o += T.shape[1]
+    r = np.concatenate([e for _, e in regressions])
+    cov, _, _, _ = sandwich(J, r, np.tile(samples, len(regressions)), rcond, meat=meat)
+    return cov
+
+
+def _parameter_covariance(lib, coefs: list, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Covariance (n_params, n_params) of the parameters by the delta method (numerical
-    Jacobian of the coefficient -> parameter map) and their standard errors."""
+    Jacobian of the coefficient -> parameter map) from the coefficients' joint covariance
+    ``cov`` (K, K), and their standard errors."""
     flat = np.concatenate(coefs)
     sizes = [c.size for c in coefs]
-    cov = np.zeros((flat.size, flat.size))
-    o = 0
-    for c, k in zip(covs, sizes):
-        cov[o:o + k, o:o + k] = c
-        o += k
     h = 1e-6 * np.maximum(np.abs(flat), 1e-300)
     pert = np.concatenate([flat + np.diag(h), flat - np.diag(h)])  # (2K, K)
     split = np.cumsum(sizes)[:-1]
@@ -210,11 +223,11 @@ class EquationError(Estimator):
         rows[:cut] = False
         rows[n - cut:] = False
         self.diagnostics_["n_missing"] = int(n - np.count_nonzero(observed))
-        coefs, covs, flagged, unexplained, conditions = [], [], [], [], []
+        coefs, regressions, flagged, unexplained, conditions = [], [], [], [], []
         for j, state in enumerate(lib.states):
-            xi, cov, bad, d = _regress(lib, j, values, derivs[state], rows, opts.rcond)
+            xi, regression, bad, d = _regress(lib, j, values, derivs[state], rows, opts.rcond)
             coefs.append(xi)
-            covs.append(cov)
+            regressions.append(regression)
             flagged.append(bad)
             conditions.append(d["condition"])
             if not d["r2"] >= opts.min_r2:
@@ -222,7 +235,9 @@ class EquationError(Estimator):
             self.diagnostics_.update({f"{k}_{state}": v for k, v in d.items()})
         self.diagnostics_["condition_number"] = float(max(conditions))
         raw = lib.to_parameters(coefs)
-        full_cov, errors = _parameter_covariance(lib, coefs, covs)
+        meat = equation_error_meat(lib, values, coefs, derivs, rows, *self._noise(signals, values), signals.dt)
+        full_cov, errors = _parameter_covariance(
+            lib, coefs, coefficient_covariance(regressions, np.flatnonzero(rows), opts.rcond, meat))
         blocked, reasons = self._identifiability(raw, errors, flagged, unexplained)
         raw[blocked] = np.nan
         inputs = np.array([values[name] for name in law.inputs])
@@ -256,6 +271,27 @@ class EquationError(Estimator):
         if not all(np.all(np.isfinite(v)) for v in values.values()):
             return None, None
         return values, derivs
+
+    def _noise(self, signals, values) -> tuple[dict, dict]:
+        """Per library variable: the smoother's linear response (banded H, weights) and the
+        white-noise level of its column (RMS of raw minus smoothed, column units)."""
+        law, opts = self.law, self.options
+        smoothers, noise = {}, {}
+        coefficient_column = self.coefficient_column()
+        for name in (*law.states, *law.inputs):
+            column = law.column(name)
+            raw = signals.raw(column)
+            weights = _weights(raw)
+            if name in law.states:
+                alpha = opts.alpha_mu if column == coefficient_column else opts.alpha_T
+                _, _, info = signals.tvr(column, alpha, opts.tvr_tol)
+                H = _tvr.response(values[name], signals.dt, alpha, info.scale, weights)
+            else:
+                H = _tvr.response(values[name], signals.dt, None, weights=weights, tau=opts.tau_inputs)
+            seen = np.isfinite(raw)
+            smoothers[name] = (H, weights)
+            noise[name] = float(np.sqrt(np.mean((raw[seen] - values[name][seen]) ** 2))) if seen.any() else 0.0
+        return smoothers, noise
 
     def _identifiability(self, raw, errors, flagged, unexplained):
         lib, opts = self.law.library, self.options

@@ -6,11 +6,11 @@ solve ``(JᵀJ + λ diag(JᵀJ)) δ = −Jᵀr`` (Marquardt's scaling, so the da
 depend on the parameters' units); a step that lowers the cost is taken and λ shrinks,
 otherwise λ grows. Bounds are enforced by projecting each trial point into the box.
 
-The covariance of ``theta`` is ``σ² (JᵀJ)⁺`` with ``σ²`` the residual variance times the
-residuals' integrated correlation time (samples of smoothed or densely sampled signals are
-not independent). Identifiability is read off the column-normalised Jacobian: a singular
-value below ``rcond`` times the largest marks an exactly degenerate direction and the
-parameters that load on it.
+The covariance of ``theta`` is the sandwich ``H⁺ S H⁺`` with a Newey–West estimate of the
+scores' long-run covariance (:mod:`.covariance`; residuals of smoothed or densely sampled
+signals are neither independent nor of one level). Identifiability is read off the
+column-normalised Jacobian: a singular value below ``rcond`` times the largest marks an
+exactly degenerate direction and the parameters that load on it.
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from .covariance import sandwich
 
 __all__ = ["Solution", "solve", "covariance", "correlation_time"]
 
@@ -83,7 +85,8 @@ def solve(fun, theta0, lower=None, upper=None, max_iter: int = 50, tol: float = 
 
 
 def correlation_time(e: np.ndarray) -> float:
-    """Integrated autocorrelation time of residuals ``e`` (samples, >= 1)."""
+    """Integrated autocorrelation time of residuals ``e`` (samples, >= 1): a diagnostic (the
+    covariance is :func:`modelgen.identify.covariance.sandwich`)."""
     e = np.asarray(e, dtype=np.float64)
     e = e - e.mean()
     n = e.size
@@ -99,26 +102,13 @@ def correlation_time(e: np.ndarray) -> float:
     return float(max(1.0, 1.0 + 2.0 * np.sum(rho[1:stop])))
 
 
-def covariance(J: np.ndarray, r: np.ndarray, rcond: float = 1e-9, series=None):
-    """Covariance of θ at a least-squares solution and its degenerate directions.
+def covariance(J: np.ndarray, r: np.ndarray, rcond: float = 1e-9, time_index=None):
+    """Covariance of θ at a least-squares solution and its degenerate directions: the
+    sandwich with a Newey–West meat (:func:`modelgen.identify.covariance.sandwich`).
 
-    ``series``: residual series (one per compared output, each (n,)) for the correlation
-    time; default ``r``. Returns ``(cov (k, k), condition, degenerate: set of column
-    indices loading on directions with singular value < rcond * largest)``.
+    ``time_index`` (m,): the sample of each residual row (rows of one sample form one score);
+    None: every row its own sample. Returns ``(cov (k, k), condition, degenerate: set of
+    column indices loading on directions with singular value < rcond * largest)``.
     """
-    m, k = J.shape
-    norms = np.linalg.norm(J, axis=0)
-    norms = np.where(norms > 0, norms, 1.0)
-    U, s, Vt = np.linalg.svd(J / norms, full_matrices=False)
-    good = s > rcond * s[0] if s.size and s[0] > 0 else np.zeros(k, dtype=bool)
-    degenerate = set()
-    for i in np.nonzero(~good)[0]:
-        degenerate |= set(np.nonzero(np.abs(Vt[i]) > 0.1)[0].tolist())
-    dof = max(m - k, 1)
-    taus = [correlation_time(e) for e in (series if series is not None else [r])]
-    sigma2 = float(r @ r) / dof * float(np.mean(taus))
-    V = Vt[good]
-    cov = sigma2 * (V.T / s[good] ** 2) @ V
-    cov = cov / norms[:, None] / norms[None, :]
-    condition = float(s[0] / s[-1]) if s.size and s[-1] > 0 else float("inf")
+    cov, condition, degenerate, _ = sandwich(J, r, time_index, rcond)
     return cov, condition, degenerate

@@ -111,7 +111,7 @@ class _LeastSquares(Estimator):
             self.status_, self.reason_ = "failed", f"least squares: {solution.message}"
             return False
         cov_theta, condition, degenerate = gauss_newton.covariance(
-            solution.J, solution.r, opts.rcond, series=self._series(solution.r))
+            solution.J, solution.r, opts.rcond, time_index=self._time_index(solution.r))
         k = len(free)
         cov_theta = cov_theta[:k, :k]
         degenerate = {i for i in degenerate if i < k}
@@ -145,8 +145,9 @@ class _LeastSquares(Estimator):
         self.reason_ = "; ".join(parts)
         return True
 
-    def _series(self, r):
-        return [r]
+    def _time_index(self, r):
+        """The sample of each residual row (None: one row per sample)."""
+        return None
 
     def _extra0(self) -> np.ndarray:
         """Start of unknowns beyond the parameters (free initial states)."""
@@ -301,14 +302,17 @@ class OutputError(_LeastSquares):
     """Simulate the law along the measured inputs and fit its measured outputs (casadi).
 
     ``start``: optional initial parameters (e.g. the equation-error estimate); default the
-    law's defaults.
+    law's defaults. ``weights``: optional weights of the outputs (n_out,), 1/noise level,
+    instead of those measured from the data (the calibration fits a noise-free twin of an
+    application with the weights of the noisy one).
     """
 
     strategy = "output-error"
 
-    def __init__(self, law, options=None, start: dict | None = None):
+    def __init__(self, law, options=None, start: dict | None = None, weights=None):
         super().__init__(law, options)
         self.start = start
+        self.weights = None if weights is None else np.asarray(weights, dtype=np.float64)
 
     def fit(self, application, signals=None) -> OutputError:
         signals = self._start(application, signals)
@@ -338,9 +342,12 @@ class OutputError(_LeastSquares):
         self.diagnostics_["n_missing"] = int(signals.n - np.count_nonzero(self.observed(signals)))
         noise = np.array([np.sqrt(np.nanmean((raw[k] - smoothed[k]) ** 2)) for k in law.outputs])
         self.w_ = 1.0 / np.maximum(noise, 1e-12 * np.maximum(np.abs(self.y_).max(axis=1), 1.0))
+        if self.weights is not None:
+            self.w_ = self.weights.copy()
         self.W_ = self.w_[:, None] * present
         self.dt_ = signals.dt * stride
-        free_states = tuple(s for s, mode in law.initial_state.items() if mode == "free")
+        free_states = tuple(s for s in law.states
+                            if s not in law.outputs and law.initial_state.get(s, "free") == "free")
         measured_states = law.measured_states
         if opts.oe_initial == "free":
             free_states, measured_states = free_states + measured_states, ()
@@ -351,6 +358,7 @@ class OutputError(_LeastSquares):
         self.solution_ = None
         start = dict(law.defaults)
         start.update({k: v for k, v in (self.start or {}).items() if np.isfinite(v)})
+        self.start_params_ = start
         if not self._solve(start):
             return self
         self._finish(signals)
@@ -358,10 +366,26 @@ class OutputError(_LeastSquares):
 
     def _extra0(self) -> np.ndarray:
         """Free initial states start at the first averaged value of the output of the same
-        name, else at 1."""
+        name; an unmeasured one at its steady state for the first input at the start
+        parameters (else at 1)."""
         names = list(self.law.outputs)
-        first = [self.y_[names.index(s), 0] if self.present_[0] else self.smoothed_[s][0] for s in names]
-        return np.array([first[names.index(s)] if s in names else 1.0 for s in self.casadi_.free_states])
+        first = {s: (self.y_[names.index(s), 0] if self.present_[0] else self.smoothed_[s][0]) for s in names}
+        out = np.array([first.get(s, 1.0) for s in self.casadi_.free_states])
+        hidden = [i for i, s in enumerate(self.casadi_.free_states) if s not in first]
+        if hidden:
+            outputs = tuple(s for s in self.casadi_.free_states if s in first)
+            steady = compiled(self.law.law, self.casadi_.measured_states, outputs)
+            p = np.array([self.start_params_.get(k, self.law.defaults.get(k, np.nan)) for k in self.law.params])
+            try:
+                x0 = steady.initial_state(p, [first[s] for s in outputs], self.xm_,
+                                          self.u_[:, 0] if self.u_.size else [])
+            except RuntimeError:
+                x0 = np.full(len(self.law.states), np.nan)
+            for i in hidden:
+                value = x0[list(self.law.states).index(self.casadi_.free_states[i])]
+                if np.isfinite(value):
+                    out[i] = value
+        return out
 
     def _residual(self, theta, shift=None):
         k = len(self.transform_.names)
@@ -384,9 +408,8 @@ class OutputError(_LeastSquares):
             return np.zeros(0)
         return self.solution_.theta[len(self.transform_.names):]
 
-    def _series(self, r):
-        n_out = len(self.law.outputs)
-        return [r[i::n_out] for i in range(n_out)]
+    def _time_index(self, r):
+        return np.arange(r.size) // len(self.law.outputs)
 
     def simulate(self, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """States (n_x, n_nodes) and outputs (n_out, n_nodes) on the comparison grid."""

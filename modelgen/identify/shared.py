@@ -10,8 +10,8 @@ least-squares problem over all usable applications
 is solved by Gauss–Newton with the block-arrow structure eliminated by the Schur
 complement: per application the local normal equations are factorised, the shared step
 solves the reduced system, the local steps follow. Start: the median of the
-per-application estimates. The covariance of the shared parameters is the inverse of the
-reduced (Schur) matrix times the pooled residual variance. Every application reports the
+per-application estimates. The covariance of the shared parameters is the sandwich of
+:mod:`.covariance` with the local unknowns profiled out (:func:`shared_covariance`). Every application reports the
 shared values (column ``shared`` in the diagnostics); applications that were not usable
 in the per-application pass keep their status.
 """
@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import gauss_newton
+from .covariance import long_run, scores
 from .base import Signals
 
 
@@ -104,21 +105,33 @@ def _schur_step(parts, shared_idx, lam):
     return steps
 
 
-def _records(fits, ests, thetas, parts, shared_idx, law):
-    out = list(fits)
+def shared_covariance(parts: dict, shared_idx: list, time_index: dict) -> np.ndarray:
+    """Covariance (k, k) of the shared unknowns at the joint solution: the sandwich of
+    :mod:`.covariance` with the local unknowns profiled out.
+
+    ``parts``: application -> (r (m_i,), J (m_i, n_i)) at the solution; per application the
+    shared columns are projected off the local ones, ``J̃ = J_s − J_l (J_lᵀJ_l)⁺ J_lᵀ J_s``;
+    the bread is ``Σ J̃ᵀJ̃``, the meat the sum over the (independent) applications of the
+    Newey–West long-run covariance of each one's scores ``J̃ᵀ r`` per sample."""
     k = len(shared_idx)
-    S = np.zeros((k, k))
-    rr, m = 0.0, 0
-    for r, J in parts.values():
+    bread, meat = np.zeros((k, k)), np.zeros((k, k))
+    m, n_unknowns = 0, k
+    for i, (r, J) in parts.items():
         Js = J[:, shared_idx]
         others = [c for c in range(J.shape[1]) if c not in shared_idx]
         Jl = J[:, others]
-        Hll_inv = np.linalg.pinv(Jl.T @ Jl)
-        S += Js.T @ Js - Js.T @ Jl @ Hll_inv @ Jl.T @ Js
-        rr += float(r @ r)
+        Jt = Js - Jl @ (np.linalg.pinv(Jl.T @ Jl) @ (Jl.T @ Js))
+        bread += Jt.T @ Jt
+        meat += long_run(scores(Jt, r, time_index[i]))[0]
         m += r.size
-    sigma2 = rr / max(m - k, 1)
-    cov_shared = sigma2 * np.linalg.pinv(S)
+        n_unknowns += len(others)
+    inv = np.linalg.pinv(bread)
+    return inv @ meat @ inv * (m / max(m - n_unknowns, 1))
+
+
+def _records(fits, ests, thetas, parts, shared_idx, law):
+    out = list(fits)
+    cov_shared = shared_covariance(parts, shared_idx, {i: ests[i]._time_index(parts[i][0]) for i in ests})
     for i, est in ests.items():
         theta = thetas[i]
         est.solution_ = gauss_newton.Solution(theta, *parts[i], 0.5 * float(parts[i][0] @ parts[i][0]), 0, True,

@@ -62,7 +62,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solveh_banded
 
-__all__ = ["differentiate", "smooth", "smooth_quadratic", "TVRInfo"]
+__all__ = ["differentiate", "smooth", "smooth_quadratic", "TVRInfo", "response", "gradient_matrix"]
 
 
 @dataclass(frozen=True)
@@ -257,3 +257,39 @@ def smooth_quadratic(signal, dt: float, tau: float, weights=None) -> np.ndarray:
     q = np.ones(n - 2)
     rhs = f if w is None else w * f
     return solveh_banded(_system(q, n, tau**4 / dt**4, w), rhs, lower=True, check_finite=False)
+
+
+def response(u, dt: float, alpha: float | None, scale: float = 1.0, weights=None, eps_rel: float = 1e-2,
+             tau: float | None = None) -> np.ndarray:
+    """The linear response of a smoother at its solution: ``δu = H⁻¹ W δf`` for a small
+    change ``δf`` of the data. Returns ``H`` in lower banded form (3, n) for
+    ``scipy.linalg.solveh_banded``.
+
+    TVR (:func:`smooth`, ``alpha``): ``H`` is the Hessian of the normalised functional at
+    the smoothed signal ``u`` (n,) — ``W + α/dt⁴ D₂ᵀ diag(e/(c² + e)^{3/2}) D₂`` with ``c``
+    the curvature of ``(u − mean)/scale`` (``scale``: :attr:`TVRInfo.scale`); exact to
+    first order. Quadratic (:func:`smooth_quadratic`, ``tau``; ``alpha`` None): the
+    smoother is linear, ``H = W + τ⁴/dt⁴ D₂ᵀD₂``.
+    """
+    u = np.asarray(u, dtype=np.float64)
+    n = u.size
+    w = None if weights is None else np.asarray(weights, dtype=np.float64)
+    if tau is not None:
+        return _system(np.ones(n - 2), n, tau**4 / dt**4, w)
+    if not scale > 0:
+        return _system(np.zeros(n - 2), n, 0.0, w)
+    eps = (eps_rel / alpha) ** 2
+    c = _second_difference(u / scale, dt)
+    return _system(eps / (c * c + eps) ** 1.5, n, alpha / dt**4, w)
+
+
+def gradient_matrix(n: int, dt: float):
+    """The derivative operator of :func:`smooth` as a sparse (n, n) matrix (central inside,
+    second-order one-sided at the ends)."""
+    from scipy.sparse import coo_matrix
+
+    i = np.arange(1, n - 1)
+    rows = np.concatenate([i, i, [0, 0, 0, n - 1, n - 1, n - 1]])
+    cols = np.concatenate([i + 1, i - 1, [0, 1, 2, n - 1, n - 2, n - 3]])
+    vals = np.concatenate([np.full(n - 2, 1.0), np.full(n - 2, -1.0), [-3.0, 4.0, -1.0, 3.0, -4.0, 1.0]])
+    return coo_matrix((vals / (2.0 * dt), (rows, cols)), shape=(n, n)).tocsr()

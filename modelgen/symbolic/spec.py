@@ -94,6 +94,11 @@ class State:
     rate: tuple
     unit: str = ""
     description: str = ""
+    pause: str = "frozen"     # in pauses between applications: "frozen" or "law" (follows its rate at rest)
+
+
+#: what a state does in the pauses between applications of a generated procedure
+PAUSE_MODES = ("frozen", "law")
 
 
 @dataclass(frozen=True)
@@ -593,8 +598,14 @@ def read_law(path: Path) -> LawSpec:
     states = []
     for sname, entry in state_table.items():
         where = f"states.{sname}"
+        pause = "frozen"
+        if isinstance(entry, dict) and "pause" in entry:
+            entry = {k: v for k, v in entry.items() if k != "pause"}
+            pause = state_table[sname]["pause"]
+        if pause not in PAUSE_MODES:
+            raise file.fail(f"{where}.pause", f"expected one of {', '.join(PAUSE_MODES)}, got {pause!r}")
         rate = file.expression_record(entry, where, {"rate": {"names": names}}, "{rate = ...}")["rate"]
-        states.append(State(sname, rate, *file.unit_and_description(entry, where)))
+        states.append(State(sname, rate, *file.unit_and_description(entry, where), pause=pause))
     coefficient_text = file.text(head, "coefficient", "law")
     coefficient = expressions.parse(coefficient_text, source=file.source, key="law.coefficient", names=names)
     measured = {}

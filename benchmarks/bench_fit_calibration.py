@@ -1,0 +1,110 @@
+"""Simulation-based calibration of the identification's standard errors (issue 16, item 3).
+
+For every shipped law and strategy (algebraic least squares, output error, equation
+error, the joint fit of shared parameters) and generators that break the law's convenient
+assumptions, fit every application of ``--seeds`` independently generated procedures and
+print, per parameter: the median |relative error| against the generator's truth, the
+robust SD of ``z = (estimate − target)/se`` and the share of 95 % intervals covering the
+target (``target``: the same fit on the procedure's noise-free twin, see
+:mod:`modelgen.identify.calibration`), and the same two against the generator's own
+parameters (``truth``). Bars: robust SD(z) in [0.8, 1.25], coverage in [0.90, 0.98].
+
+Generators (every one carries the law's states over between applications; the
+rate-and-state law heals theta in the pauses, ``pause = "law"`` in its file):
+
+* ``law``: no model-error process, no sensor drift — truth and target agree;
+* ``noise``: the same with per-output noise levels far from the defaults (COF noise x3,
+  temperature noise x5, speed noise x3);
+* ``default``: the generator's defaults — the model-error process on, COF and temperature
+  drifts — where the target differs from the truth.
+
+Usage (from the repository root)::
+
+    python benchmarks/bench_fit_calibration.py [--seeds 20] [--only ratestate,ostermeyer-oe,...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from modelgen import registry
+from modelgen.identify.calibration import Generator, calibrate, calibrate_shared, with_shared
+from modelgen.paths import models_dir
+
+NO_DRIFT = {"mu_drift": 0.0, "temperature_drift": 0.0}
+LOUD = {**NO_DRIFT, "mu": 3 * 0.0025, "temperature": 5 * 0.3, "velocity": 3 * 0.002}
+
+RATESTATE = {"mu_0": (0.4, 0.03), "a": (0.012, 0.10), "b": (0.018, 0.10), "D_c": (0.5, 0.10), "v_0": (1.0, 0.0)}
+OSTERMEYER = {"alpha": (1.0e-4, 0.15), "beta": (3000.0, 0.06), "gamma": (10.7, 0.04), "delta": (0.08, 0.10),
+              "epsilon": (0.04, 0.08), "T0": (110.0, 0.04)}
+STRIBECK = {"mu_s": (0.5, 0.05), "mu_k": (0.38, 0.05), "v_s": (0.5, 0.10)}
+
+#: cell name -> (model, strategy, law file, schedule, parameters, applications per procedure)
+CELLS = {
+    "stribeck": ("hoffmann_stribeck", "algebraic", "stribeck.toml", "stops", STRIBECK, 6),
+    "ratestate": ("hoffmann_ratestate", "output-error", "ratestate.toml", "velocity_steps", RATESTATE, 6),
+    "ostermeyer-ee": ("hoffmann_ostermeyer", "equation-error", "ostermeyer.toml", "ak_master", OSTERMEYER, 8),
+    "ostermeyer-oe": ("hoffmann_ostermeyer", "output-error", "ostermeyer.toml", "ak_master", OSTERMEYER, 8),
+}
+GENERATORS = {"law": (NO_DRIFT, False), "noise": (LOUD, False), "default": ({}, True)}
+
+
+def generator(cell: str, name: str) -> Generator:
+    _, _, law_file, schedule, parameters, n = CELLS[cell]
+    noise, model_error = GENERATORS[name]
+    return Generator(name, str(models_dir() / law_file), schedule, parameters, noise, model_error, n)
+
+
+def verdict(sd, cover) -> str:
+    ok = np.all((sd >= 0.8) & (sd <= 1.25)) and np.all((cover >= 0.90) & (cover <= 0.98))
+    return "PASS" if ok else "FAIL"
+
+
+def print_cell(c, seconds: float) -> None:
+    err, sd_t, cov_t, sd_g, cov_g = (c.median_error(), c.sd_z(), c.coverage(), c.sd_z("truth"),
+                                     c.coverage("truth"))
+    print(f"| {c.law} | {c.strategy} | {c.generator} | {c.n}/{c.n_fits} of {c.n_procedures} | "
+          + " ".join(f"{n} {100 * e:.2f} %" for n, e in zip(c.names, err)) + " | "
+          + " ".join(f"{n} {s:.2f}/{100 * v:.0f}" for n, s, v in zip(c.names, sd_t, cov_t)) + " | "
+          + " ".join(f"{n} {s:.2f}/{100 * v:.0f}" for n, s, v in zip(c.names, sd_g, cov_g))
+          + f" | {verdict(sd_t, cov_t)} / {verdict(sd_g, cov_g)} | {seconds:.0f} s |", flush=True)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=20, help="procedures per cell (>= 20 for the table)")
+    ap.add_argument("--first-seed", type=int, default=1000)
+    ap.add_argument("--only", default="", help="comma-separated cells: " + ", ".join([*CELLS, "shared"]))
+    ap.add_argument("--generators", default=",".join(GENERATORS))
+    args = ap.parse_args()
+    only = [c for c in args.only.split(",") if c] or [*CELLS, "shared"]
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    print("| law | strategy | generator | ok/fitted of procedures | median abs rel. error (truth) | "
+          "robust SD(z) / coverage % (target) | robust SD(z) / coverage % (truth) | bars | time |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for cell in only:
+        if cell == "shared":
+            continue
+        model, strategy = CELLS[cell][:2]
+        law = registry.model(model).law
+        for name in args.generators.split(","):
+            t0 = time.perf_counter()
+            c = calibrate(law, strategy, generator(cell, name), seeds)
+            print_cell(c, time.perf_counter() - t0)
+    if "shared" in only:
+        # D_c one material constant: no scatter; the joint fit per procedure gives one z
+        params = {**RATESTATE, "D_c": (0.5, 0.0)}
+        law = with_shared(registry.model("hoffmann_ratestate").law, ["D_c"])
+        for name in args.generators.split(","):
+            noise, model_error = GENERATORS[name]
+            g = Generator(name, str(models_dir() / "ratestate.toml"), "velocity_steps", params, noise, model_error, 6)
+            t0 = time.perf_counter()
+            c = calibrate_shared(law, g, seeds)
+            print_cell(c, time.perf_counter() - t0)
+
+
+if __name__ == "__main__":
+    main()

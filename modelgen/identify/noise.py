@@ -1,0 +1,76 @@
+"""The covariance of equation-error scores from the sensor noise, propagated through the
+smoothers (the meat of the equation-error sandwich).
+
+Equation error regresses TVR derivatives of the measured states on a library of smoothed
+states and inputs. Its residuals are mostly *derivatives* of the smoothing error, whose
+spectral density vanishes at frequency zero: their autocorrelation has long negative
+lobes that cancel the positive ones, so a Newey–West estimate from the residuals
+(:func:`.covariance.long_run`) overstates the scores' covariance severalfold. Instead
+the white noise of each measured column is propagated to first order:
+
+* the smoothers' linear response at their solution, ``δu_s = H_s⁻¹ W_s n_s``
+  (:func:`.tvr.response`: the Hessian of the TVR functional, the quadratic smoother's
+  matrix), and the derivative ``δu̇_s = G δu_s`` (:func:`.tvr.gradient_matrix`);
+* rate j's score ``Θ_jᵀ e_j`` (e_j = u̇_j − Θ_j ξ_j over the regression rows) then changes
+  by ``B_jsᵀ δu_s`` with ``B_js = [s = j] Gᵀ Θ_j − (∂Θ_j/∂s · ξ_j) ⊙ Θ_j + (∂Θ_j/∂s) ⊙ e_j``;
+* with ``n_s`` white of variance ``σ_s²`` (the RMS of raw minus smoothed),
+  ``meat = Σ_s σ_s² P_sᵀ P_s``, ``P_s = W_s H_s⁻¹ B_s``.
+
+One banded solve per coefficient and column (O(n) each). What it covers: the scatter from
+the sensor noise of states and inputs; not a model error or a sensor offset (as every
+standard error, docs/identification.md *Standard errors*).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import solveh_banded
+
+from .tvr import gradient_matrix
+
+__all__ = ["equation_error_meat"]
+
+
+def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.ndarray, smoothers: dict,
+                        noise: dict, dt: float) -> np.ndarray:
+    """Covariance (K, K) of the stacked scores of every rate from the columns' white noise.
+
+    ``lib``: the known-structure library; ``values``: variable -> smoothed (n,); ``coefs``:
+    ξ_j per rate; ``derivs``: state -> smoothed derivative (n,); ``rows`` bool (n,) the
+    regression rows; ``smoothers``: variable -> (H banded (3, n), weights (n,) or None);
+    ``noise``: variable -> σ (per sample, the column's units).
+    """
+    n = rows.size
+    R = rows.astype(np.float64)
+    sizes = [c.size for c in coefs]
+    offsets = np.concatenate([[0], np.cumsum(sizes)])
+    K = int(offsets[-1])
+    G = gradient_matrix(n, dt)
+    thetas = [lib.evaluate(values, j) for j in range(len(lib.states))]
+    resid = [R * (derivs[state] - thetas[j] @ coefs[j]) for j, state in enumerate(lib.states)]
+    meat = np.zeros((K, K))
+    for name, (H, weights) in smoothers.items():
+        sigma = noise.get(name, 0.0)
+        if not sigma > 0 or name not in values:
+            continue
+        B = np.zeros((n, K))
+        x = values[name]
+        h = 1e-6 * max(float(np.max(np.abs(x))), 1e-300)
+        for j, state in enumerate(lib.states):
+            cols = slice(offsets[j], offsets[j + 1])
+            if state == name:
+                B[:, cols] += G.T @ (R[:, None] * thetas[j])
+            plus, minus = dict(values), dict(values)
+            plus[name], minus[name] = x + h, x - h
+            dTheta = (lib.evaluate(plus, j) - lib.evaluate(minus, j)) / (2.0 * h)
+            if not np.any(dTheta):
+                continue
+            slope = dTheta @ coefs[j]
+            B[:, cols] += R[:, None] * (dTheta * resid[j][:, None] - slope[:, None] * thetas[j])
+        if not np.any(B):
+            continue
+        P = solveh_banded(H, B, lower=True, check_finite=False)
+        if weights is not None:
+            P = weights[:, None] * P
+        meat += sigma * sigma * (P.T @ P)
+    return meat

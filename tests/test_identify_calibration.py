@@ -1,0 +1,97 @@
+"""Calibrated standard errors (issue 16, items 3 and 4): the sandwich/HAC covariance
+against Monte-Carlo truth, the generator's healing of carried-over states, and a small
+simulation-based calibration of the rate-and-state output-error fit. Tolerances follow
+from the sample sizes (``modelgen.identify.calibration``); the full table is
+``benchmarks/bench_fit_calibration.py``."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from modelgen import registry
+from modelgen.identify.calibration import (
+    Generator,
+    calibrate,
+    coverage_tolerance,
+    robust_sd,
+    robust_sd_tolerance,
+)
+from modelgen.identify.covariance import sandwich
+from modelgen.paths import models_dir
+
+
+def _ar1(rng, n, rho, sigma):
+    e = np.empty(n)
+    e[0] = rng.standard_normal() * sigma
+    shocks = rng.standard_normal(n) * sigma * np.sqrt(1 - rho * rho)
+    for t in range(1, n):
+        e[t] = rho * e[t - 1] + shocks[t]
+    return e
+
+
+def test_sandwich_matches_monte_carlo_for_correlated_heteroscedastic_outputs():
+    """Two outputs per sample with noise levels 1 and 5 (correlated between outputs) and
+    AR(1) errors in time (rho 0.8): the sandwich's standard errors match the spread of
+    the estimates over replicates; the pooled sigma^2 (J^T J)^-1 is ~3x too small."""
+    rng = np.random.default_rng(3)
+    n, reps = 400, 300
+    t = np.linspace(0.0, 1.0, n)
+    X1 = np.column_stack([np.ones(n), t])            # output 1: intercept + slope
+    X2 = np.column_stack([np.ones(n), np.zeros(n)])  # output 2: intercept only
+    J = np.empty((2 * n, 2))
+    J[0::2], J[1::2] = X1, X2                        # rows sample-major, outputs interleaved
+    time_index = np.repeat(np.arange(n), 2)
+    estimates, se_hac, se_naive = [], [], []
+    for _ in range(reps):
+        common = _ar1(rng, n, 0.8, 1.0)
+        e1 = common
+        e2 = 5.0 * (0.6 * common + 0.8 * _ar1(rng, n, 0.8, 1.0))
+        y = np.empty(2 * n)
+        y[0::2], y[1::2] = e1, e2                    # true parameters zero
+        beta = np.linalg.lstsq(J, y, rcond=None)[0]
+        r = y - J @ beta
+        cov, _, _, _ = sandwich(J, r, time_index)
+        naive = r @ r / (2 * n - 2) * np.linalg.inv(J.T @ J)
+        estimates.append(beta)
+        se_hac.append(np.sqrt(np.diag(cov)))
+        se_naive.append(np.sqrt(np.diag(naive)))
+    sd = np.std(np.array(estimates), axis=0)
+    ratio = np.mean(se_hac, axis=0) / sd
+    # the SD over `reps` replicates is itself uncertain: relative s.e. 1/sqrt(2 reps) = 4 %
+    assert np.all(np.abs(ratio - 1.0) < 0.12), ratio
+    assert np.all(np.mean(se_naive, axis=0) / sd < 0.6)
+    z = np.array(estimates) / np.array(se_hac)
+    assert np.all(np.abs(np.mean(np.abs(z) <= 1.96, axis=0) - 0.95) < coverage_tolerance(reps) + 0.03)
+
+
+def test_generator_heals_theta_in_pauses():
+    """The ageing law at rest (v_r = 0) gives theta' = 1: across a pause theta grows by the
+    hold time exactly, and the next application starts there (not at its steady state)."""
+    from modelgen.data import synth
+
+    proc = synth.generate(3, seed=0, law=models_dir() / "ratestate.toml", schedule="velocity_steps",
+                          model_error_on=False)
+    theta = proc.truth["state_theta"]
+    pause = proc.per_application["pause_s"]
+    for i in range(2):
+        assert theta[i + 1][0] - theta[i][-1] == pytest.approx(pause[i], rel=1e-9)
+    steady = proc.params["D_c"][1] / proc.truth["velocity"][1][0]
+    assert abs(theta[1][0] - steady) > 0.01 * steady
+
+
+def test_ratestate_output_error_is_calibrated_at_the_law_defaults():
+    """Rate-and-state at its file's defaults (D_c = 0.5 m) on velocity steps, theta carried
+    over and healed, theta_0 free (the default): small errors and z within the tolerance
+    the sample size allows."""
+    params = {"mu_0": (0.4, 0.03), "a": (0.012, 0.10), "b": (0.018, 0.10), "D_c": (0.5, 0.10), "v_0": (1.0, 0.0)}
+    g = Generator("law", str(models_dir() / "ratestate.toml"), "velocity_steps", params,
+                  {"mu_drift": 0.0, "temperature_drift": 0.0}, False, applications=3)
+    cell = calibrate(registry.model("hoffmann_ratestate").law, "output-error", g, range(2), twin=False)
+    assert cell.n == 6
+    assert np.all(cell.median_error() < 0.10)
+    z = cell.z("truth")
+    # every parameter: at most 3 binomial s.e. below 95 % coverage
+    assert np.all(cell.coverage("truth") >= 0.95 - coverage_tolerance(cell.n))
+    pooled = robust_sd(z.ravel())
+    assert abs(pooled - 1.0) < robust_sd_tolerance(z.size), pooled
