@@ -41,7 +41,7 @@ COF_NOISE = 0.0025      # the generator's COF sensor noise (σ)
 PROCEDURES = {
     "stribeck_stops": ("stribeck.toml", "stops", {"mu_s": (0.5, 0.05), "mu_k": (0.38, 0.05), "v_s": (0.5, 0.10)}),
     "ratestate_steps": ("ratestate.toml", "velocity_steps",
-                        {"mu_0": (0.4, 0.03), "a": (0.012, 0.10), "b": (0.018, 0.10), "D_c": (0.05, 0.10),
+                        {"mu_0": (0.4, 0.03), "a": (0.012, 0.10), "b": (0.018, 0.10), "D_c": (0.5, 0.10),
                          "v_0": (1.0, 0.0)}),
 }
 
