@@ -68,7 +68,8 @@ def solve(fun, theta0, lower=None, upper=None, max_iter: int = 50, tol: float = 
             trial = np.clip(theta + step, lo, hi)
             r_t, J_t = fun(trial)
             if _finite(r_t, J_t):
-                cost_t = 0.5 * float(r_t @ r_t)
+                with np.errstate(over="ignore"):   # a trial far out: inf cost, rejected
+                    cost_t = 0.5 * float(r_t @ r_t)
                 if cost_t < cost:
                     change = np.max(np.abs(trial - theta) / (np.abs(theta) + 1e-8))
                     reduction = (cost - cost_t) / max(cost, 1e-300)
