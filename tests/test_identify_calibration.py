@@ -95,3 +95,36 @@ def test_ratestate_output_error_is_calibrated_at_the_law_defaults():
     assert np.all(cell.coverage("truth") >= 0.95 - coverage_tolerance(cell.n))
     pooled = robust_sd(z.ravel())
     assert abs(pooled - 1.0) < robust_sd_tolerance(z.size), pooled
+
+
+def test_pause_mode_is_checked_in_the_law_file(tmp_path):
+    """``[states.x] pause`` takes "frozen" or "law"; anything else is a one-line error
+    naming the key and the value."""
+    from modelgen.errors import UserError
+    from modelgen.symbolic.spec import read_law
+
+    text = (models_dir() / "ratestate.toml").read_text()
+    assert read_law(models_dir() / "ratestate.toml").states[0].pause == "law"
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace('pause = "law"', 'pause = "heal"'))
+    with pytest.raises(UserError, match=r"states\.theta\.pause.*'heal'"):
+        read_law(bad)
+
+
+def test_unmeasured_states_start_free_by_default():
+    """Without an ``[fit] initial_state`` entry an unmeasured state's initial value is an
+    unknown of the fit (not its steady state)."""
+    import dataclasses
+
+    from modelgen.data import synth
+    from modelgen.identify.base import prepare
+    from modelgen.identify.calibration import applications
+    from modelgen.identify.least_squares import OutputError
+
+    law = dataclasses.replace(prepare(registry.model("hoffmann_ratestate").law), initial_state={})
+    proc = synth.generate(1, seed=2, law=models_dir() / "ratestate.toml", schedule="velocity_steps",
+                          duration=20.0, model_error_on=False)
+    est = OutputError(law).fit(applications(proc)[0])
+    assert est.casadi_.free_states == ("theta",)
+    theta0 = est.solution_.theta[len(est.transform_.names):][0]
+    assert theta0 == pytest.approx(proc.truth["state_theta"][0][0], rel=0.2)
