@@ -325,7 +325,8 @@ class _Generator:
             from . import truthode     # a nonlinear law: one stiff integration per application, chained
 
             truthode.carry_over(integ, first, plan.pause, temperature_index, self.spec.rig.ambient,
-                                         self.spec.rig.pause_cooling_rate, store=store, offsets=self.offsets)
+                                self.spec.rig.pause_cooling_rate, store=store, offsets=self.offsets,
+                                pause_map=pause_map)
             return self._checked(law, store)
         one_sweep = not law.linear or len(law.states) * (len(law.states) + 1) * total * 8 <= ONE_SWEEP_BYTES
         starts = truthlaw.carry_over(integ, first, plan.pause, temperature_index, self.spec.rig.ambient,

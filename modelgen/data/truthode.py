@@ -8,7 +8,8 @@ exponential Rosenbrock sub-steps in Python, as many for every application as the
 one needs. Here each application is integrated by LSODA (``scipy.integrate.odeint``: the
 stepping loop in Fortran, the law's rates and exact Jacobian as scalar ``math`` functions)
 from the end state of the one before, mapped through the pause (the temperature state
-cools towards ambient, every other state is held — the map of :func:`.truthlaw.carry_over`).
+cools towards ambient, states declared ``pause = "law"`` follow the law's own rates at rest,
+every other state is held — the map of :func:`.truthlaw.carry_over`).
 The inputs between samples follow the shared convention (:data:`modelgen.lawsim.hold.DEFAULT`,
 linear interpolation), so the data are made as the fits read them.
 """
@@ -66,9 +67,11 @@ def scalar_functions(source: str):
 
 
 def carry_over(integrator, first, pause, temperature_index, ambient: float, cooling_rate: float, store=None,
-               offsets=None, rtol: float = RTOL, atol: float = ATOL) -> np.ndarray:
+               offsets=None, rtol: float = RTOL, atol: float = ATOL, pause_map=None) -> np.ndarray:
     """Start states (n_states, n_apps) of every application, with the same arguments and
-    results as :func:`.truthlaw.carry_over` (``store``: the trajectories are written too)."""
+    results as :func:`.truthlaw.carry_over` (``store``: the trajectories are written too;
+    ``pause_map``: the states that follow the law's own rates in a pause, a
+    :class:`.truthlaw.PauseMap`, applied as there: before the temperature cools)."""
     law = integrator.law
     f, jac = scalar_functions(law.source)
     n, n_apps = len(law.states), len(integrator.n_samples)
@@ -87,6 +90,8 @@ def carry_over(integrator, first, pause, temperature_index, ambient: float, cool
             for i in range(n):
                 store[i][lo:lo + m] = X[:, i]
         x = X[-1].copy()
+        if pause_map is not None and app + 1 < n_apps:
+            x = pause_map(app, x, float(pause[app]))
         if temperature_index is not None:
             x[temperature_index] = ambient + (x[temperature_index] - ambient) * cool[app]
     return starts
