@@ -99,7 +99,7 @@ def test_write_outputs(result, tmp_path):
     assert pngs == ["mean_cof_histogram.png", "cdf_m_coulomb.png", "cdf_m_ostermeyer.png",
                     "parameters_m_ostermeyer.png", "bias_m_coulomb.png", "bias_m_ostermeyer.png",
                     "comparison_nominal.png", "comparison_bias.png", "comparison_bands.png",
-                    "fuzzy_p_stable.png"]
+                    "fuzzy_p_stable.png", "sampling_se.png"]
     html = (tmp_path / "report.html").read_text()
     # every figure is embedded (base64 PNG, no external references)
     embedded = re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', html)

@@ -107,7 +107,8 @@ def test_report_contains_every_figure(baseline):
     out, summary, _ = baseline
     html = (out / "report.html").read_text()
     pngs = [n for n in summary["outputs"] if n.endswith(".png")]
-    assert len(pngs) == 12        # with the time-scale sweep and the reference sensitivity of the Ostermeyer law
+    assert len(pngs) == 13        # with the time-scale sweep, the reference sensitivity of the Ostermeyer law and
+    assert "sampling_se.png" in pngs   # the sampling figure (bootstrap s.e. against the block length)
     assert {"time_scale_hoffmann_ostermeyer.png", "reference_sensitivity_hoffmann_ostermeyer.png"} <= set(pngs)
     for name in pngs:
         assert (out / name).stat().st_size > 5000
