@@ -132,10 +132,10 @@ def test_invalid_sets_give_nan_and_reason(trio):
         assert not ev.is_stable(params)[1]
 
 
-@pytest.mark.parametrize("count", [1, 2, 5, 6, 601])
+@pytest.mark.parametrize("count", [1, 2, 4, 5, 6, 9, 601])
 def test_paired_max_real(trio, count):
-    """max_real runs sets 2k, 2k+1 through the two-lane kernel: the same numbers as the
-    single path (eigenvalues), for odd and even batch sizes, with an invalid set in a pair."""
+    """max_real runs sets 4k..4k+3 through the four-lane kernel: the same numbers as the
+    single path (eigenvalues), for every batch size mod 4, with an invalid set in a quad."""
     model, c, _, _ = trio
     params = sample(model, 11, n=count)
     params["g"][count // 2] *= -1.0

@@ -190,8 +190,10 @@ def kernel() -> ctypes.CDLL:
     """The stand-alone eigen kernel (``csrc/mg_eig.c``) with its batch entry points declared."""
     csrc = paths.csrc_dir()
     symbols = {"mg_eigvals_batch": [_LONG, _INT, _VOID, _VOID, _VOID], "mg_max_real_batch": [_LONG, _INT, _VOID, _VOID],
-               "mg_max_real2_batch": [_LONG, _INT, _VOID, _VOID], "mg_hurwitz_batch": [_LONG, _INT, _VOID, _VOID],
+               "mg_max_real2_batch": [_LONG, _INT, _VOID, _VOID],
+               "mg_max_real4_batch": [_LONG, _INT, _VOID, _VOID], "mg_hurwitz_batch": [_LONG, _INT, _VOID, _VOID],
                "mg_poly_roots_batch": [_LONG, _INT, _VOID, _VOID, _VOID], "mg_set_threads": [_INT]}
     _, lib, _ = load_checked("mg_eig", [csrc / "mg_eig.c"], [csrc], symbols)
     declare(lib, "mg_get_threads", [], _INT)
+    declare(lib, "mg_lanes", [], _INT)
     return lib

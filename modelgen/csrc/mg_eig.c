@@ -274,248 +274,6 @@ double mg_max_real(int n, double *a)
     return wr[0];
 }
 
-/* Paired path: two matrices in lockstep, lane l of every vector element belongs to
- * matrix l. Balancing, the Householder reduction and the QR sweeps act on both lanes at
- * once. Each lane keeps its own active window and iteration count; a sweep
- * runs over the union of the two windows, and where a lane has no reflector of its own
- * (outside its window, deflated, converged or failed) it gets the identity (t = u = 0).
- * Outside its window the union only touches entries that are exact zeros or blocks the
- * eigenvalues no longer depend on, so each lane's window sees the scalar operations. */
-#if defined(__GNUC__) && defined(__SSE2__)
-#include <emmintrin.h>
-
-typedef double v2d __attribute__((vector_size(16)));
-typedef long long v2i __attribute__((vector_size(16)));
-
-#define B_(i, j) b[(i) * m + (j)]
-
-static inline v2d vsel(v2i mask, v2d x, v2d y) { return (v2d)((mask & (v2i)x) | (~mask & (v2i)y)); }
-static inline v2d vabs(v2d x) { return (v2d)((v2i)x & ~(v2i)(v2d){-0.0, -0.0}); }
-static inline v2d vsqrt(v2d x) { return (v2d)_mm_sqrt_pd((__m128d)x); }
-static inline v2d vcopysign(v2d mag, v2d sgn)
-{
-    v2i bit = (v2i)(v2d){-0.0, -0.0};
-    return (v2d)(((v2i)mag & ~bit) | ((v2i)sgn & bit));
-}
-static inline v2i vmask(int l0, int l1) { return (v2i){-(long long)(l0 != 0), -(long long)(l1 != 0)}; }
-
-static inline __attribute__((always_inline)) void balance2(int n, int m, v2d *b)
-{
-    const v2d zero = {0.0, 0.0};
-    int converged = 0;
-    while (!converged) {
-        converged = 1;
-        for (int i = 0; i < n; i++) {
-            v2d col = zero, row = zero;
-            for (int j = 0; j < i; j++) {
-                col += vabs(B_(j, i));
-                row += vabs(B_(i, j));
-            }
-            for (int j = i + 1; j < n; j++) {
-                col += vabs(B_(j, i));
-                row += vabs(B_(i, j));
-            }
-            const v2d one = {1.0, 1.0};
-            v2i live = (col != zero) & (row != zero);
-            v2d total = col + row, f = one, lo = row / 2.0, hi = row * 2.0;
-            for (v2i up; _mm_movemask_pd((__m128d)(up = live & (col < lo)));) {
-                f = vsel(up, f * 2.0, f);
-                col = vsel(up, col * 4.0, col);
-            }
-            for (v2i down; _mm_movemask_pd((__m128d)(down = live & (col >= hi)));) {
-                f = vsel(down, f / 2.0, f);
-                col = vsel(down, col / 4.0, col);
-            }
-            v2i change = live & ((col + row) / f < 0.95 * total);
-            if (!_mm_movemask_pd((__m128d)change)) continue;
-            f = vsel(change, f, one);
-            converged = 0;
-            v2d g = 1.0 / f;
-            for (int j = 0; j < n; j++) B_(i, j) *= g;
-            for (int j = 0; j < n; j++) B_(j, i) *= f;
-        }
-    }
-}
-
-static inline __attribute__((always_inline)) void hessenberg2(int n, int m, v2d *b)
-{
-    const v2d zero = {0.0, 0.0};
-    v2d v[MG_NMAX];
-    for (int k = 0; k < n - 2; k++) {
-        v2d scale = zero;
-        for (int i = k + 1; i < n; i++) scale += vabs(B_(i, k));
-        v2i ok = scale != zero;
-        v2d inv_scale = vsel(ok, 1.0 / scale, zero), norm2 = zero;
-        for (int i = k + 1; i < n; i++) {
-            v[i] = B_(i, k) * inv_scale;
-            norm2 += v[i] * v[i];
-        }
-        v2d alpha = vcopysign(vsqrt(norm2), v[k + 1]);
-        v[k + 1] += alpha;
-        v2d beta = alpha * v[k + 1];
-        ok &= beta != zero;
-        if (!(ok[0] | ok[1])) continue;
-        v2d inv_beta = vsel(ok, 1.0 / beta, zero);
-        for (int j = k + 1; j < n; j++) {
-            v2d s = zero;
-            for (int i = k + 1; i < n; i++) s += v[i] * B_(i, j);
-            s *= inv_beta;
-            for (int i = k + 1; i < n; i++) B_(i, j) -= s * v[i];
-        }
-        for (int i = 0; i < n; i++) {
-            v2d s = zero;
-            for (int j = k + 1; j < n; j++) s += B_(i, j) * v[j];
-            s *= inv_beta;
-            for (int j = k + 1; j < n; j++) B_(i, j) -= s * v[j];
-        }
-        B_(k + 1, k) = vsel(ok, -alpha * scale, B_(k + 1, k));
-        for (int i = k + 2; i < n; i++) B_(i, k) = vsel(ok, zero, B_(i, k));
-    }
-}
-
-enum { LANE_SWEEP, LANE_DONE, LANE_FAILED };
-
-struct lane {
-    int state, lo, hi, iterations;
-    double norm, max_real, c0, c1, c2;
-};
-
-#define L_(i, j) b[(i) * m + (j)][l]
-
-/* Deflate lane l as far as possible (recording eigenvalues), then either leave it ready
- * for a sweep on [lo, hi] with the first column of the shift polynomial, or finished. */
-static void lane_next(int n, int m, v2d *b, int l, struct lane *s)
-{
-    const double small = DBL_MIN * (n / DBL_EPSILON);
-    const double norm = s->norm;
-    while (s->hi >= 0) {
-        int hi = s->hi, lo;
-        for (lo = hi; lo > 0; lo--) {
-            double d = fabs(L_(lo - 1, lo - 1)) + fabs(L_(lo, lo));
-            if (d == 0.0) d = norm;
-            if (fabs(L_(lo, lo - 1)) <= DBL_EPSILON * d || fabs(L_(lo, lo - 1)) <= small) {
-                L_(lo, lo - 1) = 0.0;
-                break;
-            }
-        }
-        if (lo == hi) {
-            if (L_(hi, hi) > s->max_real) s->max_real = L_(hi, hi);
-            s->hi -= 1;
-            s->iterations = 0;
-            continue;
-        }
-        if (lo == hi - 1) {
-            double wr[2], wi[2];
-            eig2(L_(hi - 1, hi - 1), L_(hi - 1, hi), L_(hi, hi - 1), L_(hi, hi), wr, wi);
-            for (int k = 0; k < 2; k++)
-                if (wr[k] > s->max_real) s->max_real = wr[k];
-            s->hi -= 2;
-            s->iterations = 0;
-            continue;
-        }
-        if (s->iterations >= 60) {
-            s->state = LANE_FAILED;
-            return;
-        }
-        double q = 1.0 / norm;
-        double x = L_(hi, hi) * q, y = L_(hi - 1, hi - 1) * q;
-        double w = (L_(hi, hi - 1) * q) * (L_(hi - 1, hi) * q);
-        if (s->iterations > 0 && s->iterations % 10 == 0) {
-            double e = (fabs(L_(hi, hi - 1)) + fabs(L_(hi - 1, hi - 2))) * q;
-            x = y = L_(hi, hi) * q + 0.75 * e;
-            w = -0.4375 * e * e;
-        }
-        s->iterations++;
-        double sum = x + y, prod = x * y - w;
-        double h00 = L_(lo, lo) * q, h10 = L_(lo + 1, lo) * q;
-        s->c0 = h00 * h00 + (L_(lo, lo + 1) * q) * h10 - sum * h00 + prod;
-        s->c1 = h10 * (h00 + L_(lo + 1, lo + 1) * q - sum);
-        s->c2 = h10 * (L_(lo + 2, lo + 1) * q);
-        s->lo = lo;
-        return;
-    }
-    s->state = LANE_DONE;
-}
-
-/* One Francis double-shift sweep for every lane in LANE_SWEEP; b has a zero row and
- * column n so that three-row reflectors reach one past the last window. */
-static inline __attribute__((always_inline)) void sweep2(int m, v2d *b, const struct lane *s)
-{
-    const v2d zero = {0.0, 0.0};
-    int from = MG_NMAX, to = -1;
-    v2i lo = {-1, -1}, hi = {-1, -1};
-    v2d f0 = zero, f1 = zero, f2 = zero;
-    for (int l = 0; l < 2; l++) {
-        if (s[l].state != LANE_SWEEP) continue;   /* lo = hi = -1: never on */
-        lo[l] = s[l].lo;
-        hi[l] = s[l].hi;
-        f0[l] = s[l].c0;
-        f1[l] = s[l].c1;
-        f2[l] = s[l].c2;
-        if (s[l].lo < from) from = s[l].lo;
-        if (s[l].hi > to) to = s[l].hi;
-    }
-    for (int k = from; k < to; k++) {
-        v2i kk = {k, k};
-        v2i on = (kk >= lo) & (kk < hi), first = on & (kk == lo), three = kk < hi - 1;
-        v2d c0 = zero, c1 = zero, c2 = zero, scale = {1.0, 1.0};
-        if (k > 0) {
-            c0 = B_(k, k - 1);
-            c1 = B_(k + 1, k - 1);
-            c2 = B_(k + 2, k - 1);
-        }
-        c0 = vsel(first, f0, c0);
-        c1 = vsel(first, f1, c1);
-        c2 = vsel(three, vsel(first, f2, c2), zero);
-        v2d norm2 = c0 * c0 + c1 * c1 + c2 * c2;
-        v2i fine = (norm2 > 1e-290) & (norm2 < 1e290);
-        if (_mm_movemask_pd((__m128d)(on & ~fine))) {
-            for (int l = 0; l < 2; l++) {
-                if (!on[l] || fine[l]) continue;
-                double sc = fabs(c0[l]) + fabs(c1[l]) + fabs(c2[l]);
-                if (sc == 0.0) {
-                    on[l] = 0;
-                    first[l] = 0;
-                    continue;
-                }
-                double inv = 1.0 / sc;
-                c0[l] *= inv;
-                c1[l] *= inv;
-                c2[l] *= inv;
-                norm2[l] = c0[l] * c0[l] + c1[l] * c1[l] + c2[l] * c2[l];
-                scale[l] = sc;
-            }
-        }
-        if (!_mm_movemask_pd((__m128d)on)) continue;
-        v2d alpha = vcopysign(vsqrt(norm2), c0);
-        v2d v0 = c0 + alpha;
-        if (k > 0) {
-            v2i put = on & ~first;
-            B_(k, k - 1) = vsel(put, -alpha * scale, B_(k, k - 1));
-            B_(k + 1, k - 1) = vsel(put, zero, B_(k + 1, k - 1));
-            B_(k + 2, k - 1) = vsel(put & three, zero, B_(k + 2, k - 1));
-        }
-        v2d r = 1.0 / (v0 * alpha);
-        v2d t = vsel(on, v0 * v0 * r, zero);
-        v2d u1 = vsel(on, c1 * alpha * r, zero), u2 = vsel(on, c2 * alpha * r, zero);
-        for (int j = k; j <= to; j++) {
-            v2d x0 = B_(k, j), x1 = B_(k + 1, j), x2 = B_(k + 2, j);
-            v2d p = t * (x0 + u1 * x1 + u2 * x2);
-            B_(k, j) = x0 - p;
-            B_(k + 1, j) = x1 - p * u1;
-            B_(k + 2, j) = x2 - p * u2;
-        }
-        int last = (k + 3 < to) ? k + 3 : to;
-        for (int i = from; i <= last; i++) {
-            v2d x0 = B_(i, k), x1 = B_(i, k + 1), x2 = B_(i, k + 2);
-            v2d p = t * (x0 + u1 * x1 + u2 * x2);
-            B_(i, k) = x0 - p;
-            B_(i, k + 1) = x1 - p * u1;
-            B_(i, k + 2) = x2 - p * u2;
-        }
-    }
-}
-
 /* Power-of-two prescaling of mg_eigvals; returns the factor to undo it. */
 static double prescale(int n, double *a)
 {
@@ -533,63 +291,95 @@ static double prescale(int n, double *a)
     return 1.0;
 }
 
-static inline __attribute__((always_inline)) void max_real2(int n, double *a0, double *a1, double *out)
-{
-    const int m = n + 1;
-    const v2d zero = {0.0, 0.0};
-    double unscale[2] = {prescale(n, a0), prescale(n, a1)};
-    v2d b[(MG_NMAX + 1) * (MG_NMAX + 1)];
-    for (int i = 0; i < n; i++) {
-        for (int j = 0; j < n; j++) B_(i, j) = (v2d){a0[i * n + j], a1[i * n + j]};
-        B_(i, n) = zero;
-    }
-    for (int j = 0; j <= n; j++) B_(n, j) = zero;
-    balance2(n, m, b);
-    hessenberg2(n, m, b);
-    v2d norm = zero;
-    for (int i = 0; i < n; i++)
-        for (int j = (i > 0 ? i - 1 : 0); j < n; j++) norm += vabs(B_(i, j));
-    struct lane s[2];
-    for (int l = 0; l < 2; l++) {
-        s[l].norm = norm[l];
-        s[l].hi = n - 1;
-        s[l].iterations = 0;
-        s[l].max_real = -INFINITY;
-        if (!isfinite(norm[l])) s[l].state = LANE_FAILED;
-        else if (norm[l] == 0.0) {
-            s[l].state = LANE_DONE;
-            s[l].max_real = 0.0;
-        } else {
-            s[l].state = LANE_SWEEP;
-            lane_next(n, m, b, l, &s[l]);
-        }
-    }
-    while (s[0].state == LANE_SWEEP || s[1].state == LANE_SWEEP) {
-        sweep2(m, b, s);
-        for (int l = 0; l < 2; l++)
-            if (s[l].state == LANE_SWEEP) lane_next(n, m, b, l, &s[l]);
-    }
-    for (int l = 0; l < 2; l++) out[l] = s[l].state == LANE_FAILED ? NAN : s[l].max_real * unscale[l];
-}
+/* Lockstep paths (mg_eig_lanes.h): several matrices per vector instruction, bitwise the
+ * results of mg_max_real one matrix at a time. */
+#if defined(__GNUC__) && defined(__SSE2__)
+#define MG_LANES_SSE2 1
+#endif
+#if defined(MG_LANES_SSE2) && defined(__x86_64__) && !defined(__clang__) && !defined(MG_NO_AVX2)
+#define MG_LANES_AVX2 1
+#endif
 
-/* The sizes of the shipped models get their own compiled copies (constant loop bounds). */
-void mg_max_real2(int n, double *a0, double *a1, double *out)
+#ifdef MG_LANES_SSE2
+enum { LANE_SWEEP, LANE_DONE, LANE_FAILED };
+
+struct lane {
+    int state, lo, hi, iterations;
+    double norm, max_real, c0, c1, c2;
+};
+
+#define LANES 2
+#define SFX(name) name##_x2
+#include "mg_eig_lanes.h"
+#undef LANES
+#undef SFX
+#endif
+
+#ifdef MG_LANES_AVX2
+#pragma GCC push_options
+#pragma GCC target("avx2")
+#define LANES 4
+#define SFX(name) name##_x4
+#include "mg_eig_lanes.h"
+#undef LANES
+#undef SFX
+#pragma GCC pop_options
+
+/* 1 when the CPU running this process has AVX2 (decided once, thread-safe enough: every
+ * thread computes the same value). */
+static int have_avx2(void)
 {
-    switch (n) {
-    case 4: max_real2(4, a0, a1, out); break;
-    case 6: max_real2(6, a0, a1, out); break;
-    default:
-        if (n < 1 || n > MG_NMAX) out[0] = out[1] = NAN;
-        else max_real2(n, a0, a1, out);
+    static int known = -1;
+    if (known < 0) {
+        __builtin_cpu_init();
+        known = __builtin_cpu_supports("avx2") ? 1 : 0;
     }
-}
-#else
-void mg_max_real2(int n, double *a0, double *a1, double *out)
-{
-    out[0] = mg_max_real(n, a0);
-    out[1] = mg_max_real(n, a1);
+    return known;
 }
 #endif
+
+void mg_max_real2(int n, double *a0, double *a1, double *out)
+{
+    if (n < 1 || n > MG_NMAX) {
+        out[0] = out[1] = NAN;
+        return;
+    }
+#ifdef MG_LANES_SSE2
+    double *a[2] = {a0, a1};
+    max_real_sized_x2(n, a, out);
+#else
+    out[0] = mg_max_real(n, a0);
+    out[1] = mg_max_real(n, a1);
+#endif
+}
+
+void mg_max_real4(int n, double *const *a, double *out)
+{
+    if (n < 1 || n > MG_NMAX) {
+        out[0] = out[1] = out[2] = out[3] = NAN;
+        return;
+    }
+#ifdef MG_LANES_AVX2
+    if (have_avx2()) {
+        max_real_sized_x4(n, a, out);
+        return;
+    }
+#endif
+    mg_max_real2(n, a[0], a[1], out);
+    mg_max_real2(n, a[2], a[3], out + 2);
+}
+
+int mg_lanes(void)
+{
+#ifdef MG_LANES_AVX2
+    if (have_avx2()) return 4;
+#endif
+#ifdef MG_LANES_SSE2
+    return 2;
+#else
+    return 1;
+#endif
+}
 
 int mg_hurwitz_stable(int n, const double *c)
 {
@@ -749,6 +539,24 @@ void mg_max_real2_batch(long n_mat, int n, const double *a, double *out)
         double w[MG_NMAX * MG_NMAX];
         memcpy(w, a + (n_mat - 1) * n * n, sizeof(double) * n * n);
         out[n_mat - 1] = mg_max_real(n, w);
+    }
+}
+
+void mg_max_real4_batch(long n_mat, int n, const double *a, double *out)
+{
+    int nt = mg_get_threads();
+    (void)nt;
+#pragma omp parallel for schedule(dynamic, 128) num_threads(nt)
+    for (long k = 0; k < n_mat / 4; k++) {
+        double w[4][MG_NMAX * MG_NMAX];
+        double *p[4] = {w[0], w[1], w[2], w[3]};
+        for (int l = 0; l < 4; l++) memcpy(w[l], a + (4 * k + l) * n * n, sizeof(double) * n * n);
+        mg_max_real4(n, p, out + 4 * k);
+    }
+    for (long k = n_mat - n_mat % 4; k < n_mat; k++) {
+        double w[MG_NMAX * MG_NMAX];
+        memcpy(w, a + k * n * n, sizeof(double) * n * n);
+        out[k] = mg_max_real(n, w);
     }
 }
 

@@ -22,6 +22,14 @@ double mg_max_real(int n, double *a);
  * lockstep, two doubles per instruction where SSE2 is available. */
 void mg_max_real2(int n, double *a0, double *a1, double *out);
 
+/* Largest real parts of four matrices at once (all destroyed): out[l] for a[l], each
+ * equal to mg_max_real of that matrix alone. Four doubles per instruction when the CPU
+ * has AVX2 (checked at run time), else two mg_max_real2 calls. */
+void mg_max_real4(int n, double *const *a, double *out);
+
+/* Matrices per vector instruction in the widest lockstep path this CPU runs (1, 2, 4). */
+int mg_lanes(void);
+
 /* Sign-only stability of the real polynomial
  *   c[0] s^n + c[1] s^(n-1) + ... + c[n],  c[0] != 0.
  * Returns 1 if every root has negative real part (Routh-Hurwitz: Lienard-Chipart
@@ -43,6 +51,8 @@ void mg_eigvals_batch(long n_mat, int n, const double *a, double *wr, double *wi
 void mg_max_real_batch(long n_mat, int n, const double *a, double *out);
 /* Same results as mg_max_real_batch; matrices 2k and 2k+1 go through mg_max_real2. */
 void mg_max_real2_batch(long n_mat, int n, const double *a, double *out);
+/* Same results again; matrices 4k..4k+3 go through mg_max_real4. */
+void mg_max_real4_batch(long n_mat, int n, const double *a, double *out);
 void mg_hurwitz_batch(long n_poly, int n, const double *c, signed char *out);
 void mg_poly_roots_batch(long n_poly, int n, const double *c, double *wr, double *wi);
 
