@@ -5,7 +5,7 @@ import pytest
 
 import modelgen
 from modelgen.errors import UserError
-from modelgen.identify.tvr import differentiate, smooth, smooth_quadratic
+from modelgen.identify.tvr import _gradient, _system, differentiate, smooth, smooth_quadratic
 
 
 def _rel_rmse(w, ref):
@@ -41,10 +41,36 @@ def test_exponential_ramp_with_noise():
     assert _rel_rmse(w, e / 1.5) < 0.05     # measured 0.035
 
 
+def rounding_tolerance_of_derivative(g, dt, alpha, eps_rel=1e-2):
+    """Relative rounding error to expect in the TVR derivative of the normalised signal
+    ``g`` when the exact minimiser is ``g`` itself (a linear signal: D2 g = 0).
+
+    The solve factors A = I + alpha/dt^4 D2^T Q D2 (Q = alpha/eps_rel at D2 u = 0) by banded
+    Cholesky, backward stable with |dA| <= eps |L||L^T| per entry (Higham, Accuracy and
+    Stability, thm 10.4); the rounding of g contributes eps |g|. Both propagate to the
+    derivative through G = D A^-1 (D: the gradient of tvr). A worst-case sum of |G| is
+    ~1e-6 here: A is ill-conditioned (cond ~1.6e9) only in directions G damps, and rounding
+    errors do not all align. So they are summed as independent errors (root sum of squares;
+    the probabilistic rounding analysis of Higham & Mary, SIAM J. Sci. Comput. 41, 2019),
+    with a safety factor of 3.
+    """
+    n = g.size
+    ab = _system(np.full(n - 2, alpha / eps_rel), n, alpha / dt**4)
+    A = np.diag(ab[0]) + sum(np.diag(ab[k, :n - k], -k) + np.diag(ab[k, :n - k], k) for k in (1, 2))
+    G = np.array([_gradient(e, dt) for e in np.eye(n)]).T @ np.linalg.inv(A)
+    L = np.linalg.cholesky(A)
+    per_entry = np.abs(L) @ (np.abs(L.T) @ np.abs(g)) + np.abs(g)
+    rms = np.sqrt((G**2) @ per_entry**2) * np.finfo(float).eps
+    return 3.0 * rms.max() / np.abs(_gradient(g, dt)).max()
+
+
 def test_linear_signal_is_differentiated_exactly_up_to_the_ends():
-    t = np.arange(300) * 0.01
-    w = differentiate(3.0 - 2.5 * t, 0.01, 0.1)
-    np.testing.assert_allclose(w, -2.5, rtol=1e-9)
+    dt, alpha = 0.01, 0.1
+    f = 3.0 - 2.5 * np.arange(300) * dt
+    w = differentiate(f, dt, alpha)
+    rtol = rounding_tolerance_of_derivative((f - f.mean()) / f.std(), dt, alpha)
+    assert 1e-9 < rtol < 1e-6     # rounding level, far below any smoothing bias at the ends
+    np.testing.assert_allclose(w, -2.5, rtol=rtol)
 
 
 @pytest.mark.parametrize("factor", [1e-3, 1e3])
