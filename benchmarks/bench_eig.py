@@ -6,7 +6,12 @@ sets/s of ``max_real`` (C, NumPy), ``is_stable`` (C, NumPy), batched
 loop (10^4 subset), the polynomial-root alternative, ctypes call overhead, cold
 ``modelgen generate`` time, evaluator load time from the cache and peak memory.
 
-    python benchmarks/bench_eig.py [--sets 1000000]
+    python benchmarks/bench_eig.py [--sets 1000000] [--rounds 3] [--headline]
+
+It starts with the headline: max Re for hoffmann_ostermeyer (6 finite eigenvalues) and
+hoffmann_coulomb (4), generated C ``max_real`` and the kernel's single, two-lane
+(previous), four-lane (AVX2) and eight-lane (AVX-512, the default where the CPU has it)
+paths against batched ``numpy.linalg.eigvals``, medians of interleaved rounds in one run.
 """
 
 from __future__ import annotations
@@ -28,6 +33,55 @@ def sample(model, n, seed=0):
     return {k: v * rng.uniform(0.7, 1.3, n) for k, v in model.parameters.items()}
 
 
+def interleaved(fns: dict, rounds: int = 3) -> dict:
+    """Median wall seconds of each ``fns[key]()`` over ``rounds`` rounds, the keys run in
+    turn within each round (so load changes hit every candidate alike)."""
+    times = {key: [] for key in fns}
+    for _ in range(rounds):
+        for key, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[key].append(time.perf_counter() - t0)
+    return {key: float(np.median(v)) for key, v in times.items()}
+
+
+def headline(name: str, n: int, rounds: int) -> None:
+    """max Re of ``name``'s finite eigenvalues for n sets: generated C ``max_real`` and the
+    kernel paths on precomputed A against batched ``numpy.linalg.eigvals``, interleaved."""
+    import modelgen
+    from modelgen.codegen import build
+
+    model = modelgen.load_model(name)
+    c = model.evaluator("c")
+    params = sample(model, n)
+    A = np.ascontiguousarray(c.state_matrix(params))
+    nf = A.shape[1]
+    lib = build.kernel()
+    out = np.empty(n)
+    fns = {"numpy.linalg.eigvals, batched, then max Re": lambda: np.linalg.eigvals(A).real.max(axis=1),
+           "max_real, generated C (steady state + A + QR)": lambda: c.max_real(params),
+           "kernel on precomputed A, 1 matrix at a time": lambda: lib.mg_max_real_batch(n, nf, A.ctypes.data,
+                                                                                     out.ctypes.data),
+           "kernel on precomputed A, 2 lanes (previous)": lambda: lib.mg_max_real2_batch(n, nf, A.ctypes.data,
+                                                                                     out.ctypes.data),
+           "kernel on precomputed A, 4 lanes (AVX2)": lambda: lib.mg_max_real4_batch(n, nf, A.ctypes.data,
+                                                                                 out.ctypes.data),
+           f"kernel on precomputed A, groups of 8 ({lib.mg_lanes()} lanes)": lambda: lib.mg_max_real8_batch(
+               n, nf, A.ctypes.data, out.ctypes.data)}
+    load = os.getloadavg()[0]
+    med = interleaved(fns, rounds)
+    base = med["numpy.linalg.eigvals, batched, then max Re"]
+    print(f"{name}: {nf} finite eigenvalues, N = {n}, medians of {rounds} interleaved rounds, "
+          f"load average {load:.2f} -> {os.getloadavg()[0]:.2f}")
+    for label, seconds in med.items():
+        print(f"  {label:50s} {seconds / n * 1e6:8.3f} us/set {base / seconds:7.1f}x")
+    ref = np.linalg.eigvals(A).real.max(axis=1)
+    mr = c.max_real(params)
+    print(f"  max |max_real - LAPACK| = {np.nanmax(np.abs(mr - ref)):.1e}; "
+          f"ratio max_real (C) / batched eigvals = {base / med['max_real, generated C (steady state + A + QR)']:.1f}x "
+          f"(target >= 10x)\n")
+
+
 def run_python(code: str, env=None) -> str:
     result = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True,
                             env={**os.environ, **(env or {})}, timeout=1200)
@@ -39,8 +93,14 @@ def run_python(code: str, env=None) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sets", type=int, default=1_000_000)
+    parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds for the headline ratios")
+    parser.add_argument("--headline", action="store_true", help="only the headline ratios of both models")
     args = parser.parse_args()
     n = args.sets
+    for name in ("hoffmann_ostermeyer", "hoffmann_coulomb"):
+        headline(name, n, args.rounds)
+    if args.headline:
+        return
 
     import scipy.linalg
 
@@ -103,7 +163,7 @@ def main() -> None:
     root_err = np.abs(roots[sub, :, None] - lam[sub, None, :]).min(axis=1).max(axis=1) / scale[sub]
     print(f"Aberth roots vs LAPACK: median rel. error {np.median(root_err):.1e}, max {root_err.max():.1e}")
     print(f"load average now: {os.getloadavg()[0]:.2f}")
-    print(f"\nratios: max_real (C) / batched eigvals = {t_eig / t_c:.1f}x (target >= 5x); "
+    print(f"\nratios: max_real (C) / batched eigvals = {t_eig / t_c:.1f}x (target >= 10x); "
           f"is_stable / batched eigvals = {t_eig / t_s:.1f}x (target >= 20x); "
           f"max_real (C) / scipy loop = {t_loop / t_c:.0f}x")
 

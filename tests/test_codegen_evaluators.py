@@ -132,10 +132,10 @@ def test_invalid_sets_give_nan_and_reason(trio):
         assert not ev.is_stable(params)[1]
 
 
-@pytest.mark.parametrize("count", [1, 2, 4, 5, 6, 9, 601])
+@pytest.mark.parametrize("count", [1, 2, 4, 5, 8, 9, 17, 601])
 def test_paired_max_real(trio, count):
-    """max_real runs sets 4k..4k+3 through the four-lane kernel: the same numbers as the
-    single path (eigenvalues), for every batch size mod 4, with an invalid set in a quad."""
+    """max_real runs sets 8k..8k+7 through the lockstep kernel: the same numbers as the
+    single path (eigenvalues), for full and partial groups, with an invalid set in a group."""
     model, c, _, _ = trio
     params = sample(model, 11, n=count)
     params["g"][count // 2] *= -1.0

@@ -67,16 +67,18 @@ def test_max_real_batch(kernel):
 def max_real_batch(kernel, a, paired, lanes=2):
     a = np.ascontiguousarray(a, dtype=np.float64)
     out = np.empty(len(a))
-    fn = {2: kernel.mg_max_real2_batch, 4: kernel.mg_max_real4_batch}[lanes] if paired else kernel.mg_max_real_batch
+    lockstep = {2: kernel.mg_max_real2_batch, 4: kernel.mg_max_real4_batch, 8: kernel.mg_max_real8_batch}
+    fn = lockstep[lanes] if paired else kernel.mg_max_real_batch
     fn(len(a), a.shape[1], a.ctypes.data, out.ctypes.data)
     return out
 
 
-@pytest.mark.parametrize("count", [1, 2, 3, 8, 501])
+@pytest.mark.parametrize("count", [1, 2, 3, 8, 19, 501])
 @pytest.mark.parametrize("n", [1, 2, 3, 4, 6, 9])
 def test_paired_max_real_equals_single(kernel, count, n):
     """Matrices 2k, 2k+1 run in lockstep through mg_max_real2 (odd last one alone), and
-    4k..4k+3 through mg_max_real4 (four AVX2 lanes where the CPU has them). Partners
+    4k..4k+3 through mg_max_real4 (four AVX2 lanes where the CPU has them), 8k..8k+7
+    through mg_max_real8 (eight AVX-512 lanes, else narrower). Partners
     of very different scale and structure deflate at different times; an invalid (NaN)
     matrix gives NaN without touching its partner."""
     rng = np.random.default_rng(100 * n + count)
@@ -89,7 +91,8 @@ def test_paired_max_real_equals_single(kernel, count, n):
         a[6] = np.eye(n)[np.roll(np.arange(n), 1)]
     paired = max_real_batch(kernel, a, True)
     assert np.array_equal(paired, max_real_batch(kernel, a, False), equal_nan=True)
-    assert np.array_equal(max_real_batch(kernel, a, True, lanes=4), paired, equal_nan=True)
+    for lanes in (4, 8):
+        assert np.array_equal(max_real_batch(kernel, a, True, lanes=lanes), paired, equal_nan=True)
     valid = np.isfinite(a).all(axis=(1, 2))
     assert np.isnan(paired[~valid]).all() and np.isfinite(paired[valid]).all()
     lam = np.linalg.eigvals(a[valid])
@@ -105,7 +108,8 @@ def test_paired_max_real_random_matrices(kernel, n, seed, scale):
     a = scale * rng.standard_normal((201, n, n))
     paired = max_real_batch(kernel, a, True)
     assert np.array_equal(paired, max_real_batch(kernel, a, False))
-    assert np.array_equal(max_real_batch(kernel, a, True, lanes=4), paired)
+    for lanes in (4, 8):
+        assert np.array_equal(max_real_batch(kernel, a, True, lanes=lanes), paired)
     lam = np.linalg.eigvals(a)
     assert (np.abs(paired - lam.real.max(axis=1)) / np.abs(lam).max(axis=1)).max() < 1e-9
 

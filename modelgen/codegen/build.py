@@ -191,7 +191,8 @@ def kernel() -> ctypes.CDLL:
     csrc = paths.csrc_dir()
     symbols = {"mg_eigvals_batch": [_LONG, _INT, _VOID, _VOID, _VOID], "mg_max_real_batch": [_LONG, _INT, _VOID, _VOID],
                "mg_max_real2_batch": [_LONG, _INT, _VOID, _VOID],
-               "mg_max_real4_batch": [_LONG, _INT, _VOID, _VOID], "mg_hurwitz_batch": [_LONG, _INT, _VOID, _VOID],
+               "mg_max_real4_batch": [_LONG, _INT, _VOID, _VOID], "mg_max_real8_batch": [_LONG, _INT, _VOID, _VOID],
+               "mg_hurwitz_batch": [_LONG, _INT, _VOID, _VOID],
                "mg_poly_roots_batch": [_LONG, _INT, _VOID, _VOID, _VOID], "mg_set_threads": [_INT]}
     _, lib, _ = load_checked("mg_eig", [csrc / "mg_eig.c"], [csrc], symbols)
     declare(lib, "mg_get_threads", [], _INT)

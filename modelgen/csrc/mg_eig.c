@@ -325,17 +325,30 @@ struct lane {
 #undef SFX
 #pragma GCC pop_options
 
-/* 1 when the CPU running this process has AVX2 (decided once, thread-safe enough: every
- * thread computes the same value). */
-static int have_avx2(void)
+#pragma GCC push_options
+#pragma GCC target("avx512f")
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wpsabi"
+#define LANES 8
+#define SFX(name) name##_x8
+#include "mg_eig_lanes.h"
+#undef LANES
+#undef SFX
+#pragma GCC diagnostic pop
+#pragma GCC pop_options
+
+/* The widest lockstep path the CPU running this process has: 8 (AVX-512F), 4 (AVX2) or 2
+ * (SSE2). Decided once; every thread computes the same value, so the race is benign. */
+static int cpu_lanes(void)
 {
-    static int known = -1;
-    if (known < 0) {
+    static int known = 0;
+    if (!known) {
         __builtin_cpu_init();
-        known = __builtin_cpu_supports("avx2") ? 1 : 0;
+        known = __builtin_cpu_supports("avx512f") ? 8 : __builtin_cpu_supports("avx2") ? 4 : 2;
     }
     return known;
 }
+static int have_avx2(void) { return cpu_lanes() >= 4; }
 #endif
 
 void mg_max_real2(int n, double *a0, double *a1, double *out)
@@ -369,10 +382,26 @@ void mg_max_real4(int n, double *const *a, double *out)
     mg_max_real2(n, a[2], a[3], out + 2);
 }
 
+void mg_max_real8(int n, double *const *a, double *out)
+{
+    if (n < 1 || n > MG_NMAX) {
+        for (int l = 0; l < 8; l++) out[l] = NAN;
+        return;
+    }
+#ifdef MG_LANES_AVX2
+    if (cpu_lanes() >= 8) {
+        max_real_sized_x8(n, a, out);
+        return;
+    }
+#endif
+    mg_max_real4(n, a, out);
+    mg_max_real4(n, a + 4, out + 4);
+}
+
 int mg_lanes(void)
 {
 #ifdef MG_LANES_AVX2
-    if (have_avx2()) return 4;
+    return cpu_lanes();
 #endif
 #ifdef MG_LANES_SSE2
     return 2;
@@ -554,6 +583,27 @@ void mg_max_real4_batch(long n_mat, int n, const double *a, double *out)
         mg_max_real4(n, p, out + 4 * k);
     }
     for (long k = n_mat - n_mat % 4; k < n_mat; k++) {
+        double w[MG_NMAX * MG_NMAX];
+        memcpy(w, a + k * n * n, sizeof(double) * n * n);
+        out[k] = mg_max_real(n, w);
+    }
+}
+
+void mg_max_real8_batch(long n_mat, int n, const double *a, double *out)
+{
+    int nt = mg_get_threads();
+    (void)nt;
+#pragma omp parallel for schedule(dynamic, 64) num_threads(nt)
+    for (long k = 0; k < n_mat / 8; k++) {
+        double w[8][MG_NMAX * MG_NMAX];
+        double *p[8];
+        for (int l = 0; l < 8; l++) {
+            p[l] = w[l];
+            memcpy(w[l], a + (8 * k + l) * n * n, sizeof(double) * n * n);
+        }
+        mg_max_real8(n, p, out + 8 * k);
+    }
+    for (long k = n_mat - n_mat % 8; k < n_mat; k++) {
         double w[MG_NMAX * MG_NMAX];
         memcpy(w, a + k * n * n, sizeof(double) * n * n);
         out[k] = mg_max_real(n, w);

@@ -27,7 +27,11 @@ void mg_max_real2(int n, double *a0, double *a1, double *out);
  * has AVX2 (checked at run time), else two mg_max_real2 calls. */
 void mg_max_real4(int n, double *const *a, double *out);
 
-/* Matrices per vector instruction in the widest lockstep path this CPU runs (1, 2, 4). */
+/* The same for eight matrices: one AVX-512F pass where the CPU has it, else two
+ * mg_max_real4 calls. */
+void mg_max_real8(int n, double *const *a, double *out);
+
+/* Matrices per vector instruction in the widest lockstep path this CPU runs (1, 2, 4, 8). */
 int mg_lanes(void);
 
 /* Sign-only stability of the real polynomial
@@ -53,6 +57,7 @@ void mg_max_real_batch(long n_mat, int n, const double *a, double *out);
 void mg_max_real2_batch(long n_mat, int n, const double *a, double *out);
 /* Same results again; matrices 4k..4k+3 go through mg_max_real4. */
 void mg_max_real4_batch(long n_mat, int n, const double *a, double *out);
+void mg_max_real8_batch(long n_mat, int n, const double *a, double *out);
 void mg_hurwitz_batch(long n_poly, int n, const double *c, signed char *out);
 void mg_poly_roots_batch(long n_poly, int n, const double *c, double *wr, double *wi);
 
