@@ -61,3 +61,26 @@ def _session_cache(tmp_path_factory):
         os.environ.pop("MODELGEN_CACHE_DIR", None)
     else:
         os.environ["MODELGEN_CACHE_DIR"] = previous
+
+
+class WorkStarted(AssertionError):
+    """A command began its work before it had checked its arguments and output folder."""
+
+
+def _no_work(*args, **kwargs):
+    raise WorkStarted("work started before the arguments and the output folder were checked")
+
+
+@pytest.fixture
+def guarded(monkeypatch):
+    """Every command's work (study, fits, docs, code generation) raises :class:`WorkStarted`:
+    a refusal must come before any of it."""
+    import modelgen.codegen
+    import modelgen.identify.fit
+    import modelgen.modeldocs
+    import modelgen.uq.study
+
+    monkeypatch.setattr(modelgen.uq.study, "run_study", _no_work)
+    monkeypatch.setattr(modelgen.identify.fit, "fit_procedure", _no_work)
+    monkeypatch.setattr(modelgen.modeldocs, "write_docs", _no_work)
+    monkeypatch.setattr(modelgen.codegen, "generate_model", _no_work)

@@ -14,27 +14,6 @@ from modelgen.cli import main
 from modelgen.commands.options import max_workers
 
 
-class WorkStarted(AssertionError):
-    pass
-
-
-def _no_work(*args, **kwargs):
-    raise WorkStarted("work started before the arguments were checked")
-
-
-@pytest.fixture
-def guarded(monkeypatch):
-    import modelgen.codegen
-    import modelgen.identify.fit
-    import modelgen.modeldocs
-    import modelgen.uq.study
-
-    monkeypatch.setattr(modelgen.uq.study, "run_study", _no_work)
-    monkeypatch.setattr(modelgen.identify.fit, "fit_procedure", _no_work)
-    monkeypatch.setattr(modelgen.modeldocs, "write_docs", _no_work)
-    monkeypatch.setattr(modelgen.codegen, "generate_model", _no_work)
-
-
 def one_line(capsys, argv, status=2) -> str:
     code = main(argv)
     err = capsys.readouterr().err.strip().splitlines()

@@ -21,27 +21,6 @@ from modelgen.errors import UserError
 from modelgen.provenance import MARKER, is_modelgen_figure, marker_text
 
 
-class WorkStarted(AssertionError):
-    pass
-
-
-def _no_work(*args, **kwargs):
-    raise WorkStarted("work started before the output was checked")
-
-
-@pytest.fixture
-def guarded(monkeypatch):
-    import modelgen.codegen
-    import modelgen.identify.fit
-    import modelgen.modeldocs
-    import modelgen.uq.study
-
-    monkeypatch.setattr(modelgen.uq.study, "run_study", _no_work)
-    monkeypatch.setattr(modelgen.identify.fit, "fit_procedure", _no_work)
-    monkeypatch.setattr(modelgen.modeldocs, "write_docs", _no_work)
-    monkeypatch.setattr(modelgen.codegen, "generate_model", _no_work)
-
-
 def one_line(capsys, argv, status=2) -> str:
     code = main([str(a) for a in argv])
     captured = capsys.readouterr()
