@@ -43,9 +43,13 @@ TVR_WEIGHT = opt.TVR_WEIGHT
 @click.option("--alpha-mu", type=TVR_WEIGHT, default=None, help="TVR weight for the COF, s^2 (1e-12..1e6).")
 @click.option("--alpha-T", "alpha_T", type=TVR_WEIGHT, default=None,
               help="TVR weight for the temperature, s^2 (1e-12..1e6).")
+@click.option("--set", "set_values", multiple=True, metavar="NAME=VALUE,...",
+              help="Law parameter values in the law's units, repeatable: the value a [fit] fixed parameter is "
+                   "held at (e.g. rate-and-state v_0=1e-5 for a record sliding at um/s) or the start of a "
+                   "fitted one (D_c=1e-5).")
 @reader_options
 def command(data, profile, model, out, columns, jobs, refine, strategy, discover, discover_degree, discover_pool,
-            discover_consistency, alpha_mu, alpha_T, contact, max_gap, force_offset):
+            discover_consistency, alpha_mu, alpha_T, set_values, contact, max_gap, force_offset):
     """Fit the friction law of MODEL to each application; write OUT/parameters.csv.
 
     One row per application: the strategy, the law parameters (tribometer units) and
@@ -62,6 +66,9 @@ def command(data, profile, model, out, columns, jobs, refine, strategy, discover
     """
     from ..data import parse_column_mapping
     from ..model import load_model
+    from .simulate import _numbers, _pairs
+
+    values = _numbers(_pairs(set_values, "--set"), "--set")
 
     options = {"refine": refine, "strategy": strategy}
     for name, value in (("alpha_mu", alpha_mu), ("alpha_T", alpha_T)):
@@ -82,7 +89,7 @@ def command(data, profile, model, out, columns, jobs, refine, strategy, discover
         model_obj = load_model(model)
         source = data_source(data, profile, columns, reading)
         counts, found, fits, procedure, law = _fit(source, column_map, reading, model_obj, jobs, options, discover,
-                                                   discover_degree, settings, staging.path)
+                                                   discover_degree, settings, staging.path, values)
     target = out_dir / "parameters.csv"
     if not counts["ok"] and not counts["non-identifiable"] and not counts["inadmissible"]:
         from ..data.reasons import no_usable
@@ -98,17 +105,20 @@ def command(data, profile, model, out, columns, jobs, refine, strategy, discover
         _report_discovery(found, out_dir)
 
 
-def _fit(source, column_map, reading, model_obj, jobs, options, discover, discover_degree, settings, folder):
+def _fit(source, column_map, reading, model_obj, jobs, options, discover, discover_degree, settings, folder,
+         values=None):
     """Fit (and discover) over the procedure (``source``: an opened procedure, a path or None for
-    the default); the CSV files are written into ``folder``."""
+    the default); the CSV files are written into ``folder``; ``values`` ({parameter: value},
+    ``--set``) replace the law's defaults."""
     from ..data import default_procedure, open_procedure
+    from ..identify.base import with_values
     from ..identify.fit import FitOptions, fit_procedure, parameter_rows, prepare
 
     law = model_obj.symbolic.friction_law
     procedure = (source if not isinstance(source, str | type(None)) else
                  open_procedure(source if source else default_procedure(), columns=column_map, options=reading))
+    prepared = with_values(prepare(law), values or {})
     procedure.require_usable()
-    prepared = prepare(law)
     workers = opt.usable_cpus() if jobs == 0 else jobs
     found = None
     if workers == 1:

@@ -197,6 +197,35 @@ def prepare(law) -> PreparedLaw:
     )
 
 
+def with_values(law: PreparedLaw, values: dict, option: str = "--set") -> PreparedLaw:
+    """``law`` with the defaults of some parameters replaced by ``values`` ({name: value}, in
+    the law's units): the value a ``[fit] fixed`` parameter is held at (a reference speed at
+    the record's scale) or the start of a fitted one. A name the law does not have, a value
+    that is not finite, breaks the parameter's declared sign or lies outside its ``[fit]
+    bounds`` is a one-line ``UserError`` naming ``option``."""
+    import math
+    from dataclasses import replace
+
+    from modelgen.errors import UserError
+
+    law = prepare(law)
+    for name, value in values.items():
+        if name not in law.params:
+            raise UserError(f"{option}: {name!r} is not a parameter of law {law.name!r} "
+                            f"(parameters: {', '.join(law.params)})")
+        value = float(value)
+        if not math.isfinite(value):
+            raise UserError(f"{option}: {name}={value!r} is not finite")
+        sign = law.signs.get(name)
+        if sign is not None and value * sign <= 0:
+            raise UserError(f"{option}: {name}={value:g} breaks the law's declared sign "
+                            f"({'positive' if sign > 0 else 'negative'})")
+        lo, hi = law.bounds.get(name, (-math.inf, math.inf))
+        if not lo <= value <= hi:
+            raise UserError(f"{option}: {name}={value:g} is outside the law's [fit] bounds [{lo:g}, {hi:g}]")
+    return replace(law, defaults={**law.defaults, **{k: float(v) for k, v in values.items()}})
+
+
 def _weights(values: np.ndarray) -> np.ndarray | None:
     """TVR fidelity weights (n,): zero on missing (NaN/inf) samples; None when none is missing."""
     finite = np.isfinite(values)
