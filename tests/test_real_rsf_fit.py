@@ -133,3 +133,14 @@ def test_set_refuses_bad_values():
         with_values(law, {"v_0": -1.0})
     with pytest.raises(UserError, match=r"\[fit\] bounds"):
         with_values(law, {"D_c": 1e-9})
+
+
+@pytest.mark.parametrize("setting, message", [("v_0=-1", "declared sign"), ("q=1", "not a parameter"),
+                                              ("v_0=fast", "not a number")])
+def test_cli_set_refuses_bad_values(tmp_path, capsys, setting, message):
+    from modelgen.cli import main
+
+    code = main(["fit", "--data", str(RECORD), "--profile", "velocity_step_rig", "--model", "hoffmann_ratestate",
+                 "--set", setting, "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "--set" in err and message in err and "\n" not in err
