@@ -147,7 +147,7 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
                 click.echo(f"{name}: P(stable) = {p['nominal']:.4f}  [{p['min']:.4f}, {p['max']:.4f}] (alpha = 0), "
                            f"{100 * ci['level']:.0f} % CI {ci['lo']:.4f}..{ci['hi']:.4f} "
                            f"({ci['from']}; bootstrap block {r['bootstrap']['block_length']:g}, sequence-model "
-                           f"memory {ci['model']['memory']:g}), "
+                           f"memory {ci['model']['memory']:.3g}), "
                            f"{r['n_applications']} applications, {r['n_failed']} excluded")
             if fit.get("sentence"):
                 click.echo(f"{name}: {fit['sentence']}")

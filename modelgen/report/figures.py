@@ -254,7 +254,7 @@ def sampling_se(sampling: dict[str, dict]) -> bytes:
         model = s["model"]
         if model.get("available"):
             ax.axhline(100.0 * model["std"], color=color, ls="--", lw=1.2,
-                       label=f"{label}: sequence model (memory {model['memory']:g})")
+                       label=f"{label}: sequence model (memory {model['memory']:.3g})")
     ax.set_xscale("log", base=2)
     ax.set_xlabel("block length [applications]")
     ax.set_ylabel("standard error of P(stable) [pp]")

@@ -57,8 +57,9 @@ class LongRun:
     ``estimate``: P(stable) of the usable applications; ``std``: its standard error;
     ``lo``/``hi``: the Wilson interval at ``level`` with ``n_eff``; ``n``: usable
     applications; ``n_eff``: effective independent applications; ``arma``: (phi, theta)
-    of the ARMA(1,1) of the normal scores; ``memory``: applications after which the
-    model correlation falls below 1/e; ``bias_factor``: the variance correction for the
+    of the ARMA(1,1) of the normal scores; ``memory``: the time constant ``-1/ln phi`` (in
+    applications) of its correlated part (0 when phi <= 0), however small that part's
+    share; ``bias_factor``: the variance correction for the
     fit's small-sample bias (>= 1); ``available``: False with ``reason`` when no model
     could be fitted; ``se_spread``: coefficient of variation of the standard error the same
     fit gives on series simulated from the fitted model (how well this sequence determines
@@ -304,7 +305,6 @@ def long_run(margins, *, level: float = 0.95, seed: int = 0, design: np.ndarray 
     n_eff = float(q * (1.0 - q) / var) if var > 0 else float(n)
     std = math.sqrt(var) if 0.0 < p < 1.0 else 0.0
     lo, hi = wilson(p, n_eff, level)
-    below = np.flatnonzero(rho < math.exp(-1.0))
-    memory = float(below[0]) if below.size else float(n)
+    memory = -1.0 / math.log(phi) if 0.0 < phi < 1.0 else 0.0
     return LongRun(p, std, lo, hi, level, n, n_eff, (float(phi), float(theta)), memory, factor,
                    se_spread=spread, determined=bool(spread <= MAX_SE_SPREAD))

@@ -68,12 +68,12 @@ def interval(margins, boot: dict, meta: dict, level: float, seed: int = 0, desig
                f"sequences), so memory longer than blocks of {meta['block_length']:g} may make this interval too "
                f"narrow")
     elif use_model:
-        why = (f"the sequence model is wider than the block bootstrap: its memory of {model.memory:g} "
+        why = (f"the sequence model is wider than the block bootstrap: its memory of {model.memory:.3g} "
                f"applications (about {model.n_eff:.0f} effective independent applications out of {model.n}) "
                f"is longer than blocks of {meta['block_length']:g} can hold")
     else:
         why = (f"the block bootstrap (blocks of {meta['block_length']:g}) is at least as wide as the sequence "
-               f"model (memory {model.memory:g} applications, about {model.n_eff:.0f} effective independent "
+               f"model (memory {model.memory:.3g} applications, about {model.n_eff:.0f} effective independent "
                f"applications out of {model.n})")
     return {"level": float(level), "estimate": boot["estimate"], **{k: float(v) for k, v in chosen.items()},
             "from": "sequence model" if use_model else "block bootstrap", "why": why,
