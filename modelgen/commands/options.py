@@ -42,7 +42,7 @@ BLOCK_LENGTH = FiniteFloat(1.0, 1_000_000.0)
 #: draws of one model are evaluated in one batch, n_applications x draws parameter sets
 IDENTIFICATION_DRAWS = click.IntRange(0, 10_000)
 #: squeal frequency of the brake a minimal model stands for (Hz)
-BRAKE_FREQUENCY = click.FloatRange(1.0, 1.0e6)
+BRAKE_FREQUENCY = FiniteFloat(1.0, 1.0e6)
 #: distinct fuzzy alpha-levels: a 2-D band is searched on (2 L - 1)^2 grid points per application
 MAX_ALPHAS = 11
 #: held-back full solves measuring a matrix model's reduced model in the study

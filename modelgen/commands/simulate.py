@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from ..lawsim import hold as _hold
+from .options import FiniteFloat
 
 
 def _pairs(items, option: str) -> dict[str, str]:
@@ -62,9 +63,9 @@ def _numbers(pairs: dict[str, str], option: str) -> dict[str, float]:
                    "or zero-order hold (a commanded schedule: each value holds until the next sample).")
 @click.option("--columns", "columns", default=None, metavar="INPUT=COLUMN,...",
               help="Map law inputs (or time) to columns of the inputs file, e.g. v_lp=V.")
-@click.option("--rtol", type=click.FloatRange(1e-14, 1e-2), default=1e-10, show_default=True,
+@click.option("--rtol", type=FiniteFloat(1e-14, 1e-2), default=1e-10, show_default=True,
               help="Relative tolerance of the integration.")
-@click.option("--atol", type=click.FloatRange(1e-300, 1.0), default=1e-12, show_default=True,
+@click.option("--atol", type=FiniteFloat(1e-300, 1.0), default=1e-12, show_default=True,
               help="Absolute tolerance of the integration (per state).")
 def command(law, inputs, out, settings, initial, input_hold, columns, rtol, atol):
     """Simulate the friction law of the law file LAW along the inputs of --inputs.
