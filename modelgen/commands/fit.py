@@ -48,8 +48,9 @@ TVR_WEIGHT = opt.TVR_WEIGHT
                    "held at (e.g. rate-and-state v_0=1e-5 for a record sliding at um/s) or the start of a "
                    "fitted one (D_c=1e-5).")
 @reader_options
+@click.option("--quiet", is_flag=True, help="No progress bar (shown only on a terminal).")
 def command(data, profile, model, out, columns, jobs, refine, strategy, discover, discover_degree, discover_pool,
-            discover_consistency, alpha_mu, alpha_T, set_values, contact, max_gap, force_offset):
+            discover_consistency, alpha_mu, alpha_T, set_values, contact, max_gap, force_offset, quiet):
     """Fit the friction law of MODEL to each application; write OUT/parameters.csv.
 
     One row per application: the strategy, the law parameters (tribometer units) and
@@ -89,7 +90,7 @@ def command(data, profile, model, out, columns, jobs, refine, strategy, discover
         model_obj = load_model(model)
         source = data_source(data, profile, columns, reading)
         counts, found, fits, procedure, law = _fit(source, column_map, reading, model_obj, jobs, options, discover,
-                                                   discover_degree, settings, staging.path, values)
+                                                   discover_degree, settings, staging.path, values, quiet)
     target = out_dir / "parameters.csv"
     if not counts["ok"] and not counts["non-identifiable"] and not counts["inadmissible"]:
         from ..data.reasons import no_usable
@@ -105,11 +106,15 @@ def command(data, profile, model, out, columns, jobs, refine, strategy, discover
         _report_discovery(found, out_dir)
 
 
+#: applications per task of the fit (the unit of its progress)
+FIT_CHUNK = 16
+
+
 def _fit(source, column_map, reading, model_obj, jobs, options, discover, discover_degree, settings, folder,
-         values=None):
+         values=None, quiet=False):
     """Fit (and discover) over the procedure (``source``: an opened procedure, a path or None for
     the default); the CSV files are written into ``folder``; ``values`` ({parameter: value},
-    ``--set``) replace the law's defaults."""
+    ``--set``) replace the law's defaults. A progress bar on a terminal unless ``quiet``."""
     from ..data import default_procedure, open_procedure
     from ..identify.base import with_values
     from ..identify.fit import FitOptions, fit_procedure, parameter_rows, prepare
@@ -120,18 +125,23 @@ def _fit(source, column_map, reading, model_obj, jobs, options, discover, discov
     prepared = with_values(prepare(law), values or {})
     procedure.require_usable()
     workers = opt.usable_cpus() if jobs == 0 else jobs
-    found = None
-    if workers == 1:
-        fits = fit_procedure(procedure, prepared, options=FitOptions(**options))
-        if discover:
-            found = _discover(procedure, law, discover_degree, settings, options, None)
-    else:
-        from ..uq.executor import ProcessExecutor
+    from ..uq.executor import Executor, ProcessExecutor
+    from ..uq.progress import Stages
 
-        with ProcessExecutor(workers) as executor:
-            fits = fit_procedure(procedure, prepared, executor=executor, options=FitOptions(**options))
-            if discover:
-                found = _discover(procedure, law, discover_degree, settings, options, executor)
+    import sys
+
+    # a bar on a terminal; without one the command's output stays its result line (scripts parse it)
+    stages = Stages(quiet=quiet or not sys.stderr.isatty())
+    found = None
+    with (Executor() if workers == 1 else ProcessExecutor(workers)) as executor:
+        tasks = -(-len(procedure) // FIT_CHUNK)
+        with stages.stage(f"fit {law.name}", total=tasks, unit="chunk") as advance:
+            fits = fit_procedure(procedure, prepared, executor=executor, options=FitOptions(**options),
+                                 chunk_size=FIT_CHUNK, progress=advance)
+        if discover:
+            with stages.stage("discovery"):
+                found = _discover(procedure, law, discover_degree, settings, options,
+                                  None if workers == 1 else executor)
     _write_csv(folder / "parameters.csv", parameter_rows(fits), ["application", "law", "status", "strategy", "reason"])
     if found is not None:
         from ..identify.discovery import discovery_rows, structure_rows
