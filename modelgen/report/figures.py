@@ -253,8 +253,10 @@ def sampling_se(sampling: dict[str, dict]) -> bytes:
         ax.plot([boot["block_length"]], [100.0 * boot["std"]], color=color, marker="o", ms=10, mfc="none")
         model = s["model"]
         if model.get("available"):
-            ax.axhline(100.0 * model["std"], color=color, ls="--", lw=1.2,
-                       label=f"{label}: sequence model (memory {model['memory']:.3g})")
+            settled = model.get("determined", True)
+            ax.axhline(100.0 * model["std"], color=color, ls="--" if settled else ":", lw=1.2,
+                       label=f"{label}: sequence model (memory {model['memory']:.3g})"
+                             + ("" if settled else ", not determined by the sequence"))
     ax.set_xscale("log", base=2)
     ax.set_xlabel("block length [applications]")
     ax.set_ylabel("standard error of P(stable) [pp]")

@@ -217,7 +217,8 @@ def build_figures(result) -> list[FigureItem]:
     items.append(FigureItem(
         "sampling_se.png", "Standard error of P(stable) against the bootstrap block length",
         "Moving-block bootstrap standard error at fixed block lengths (points), the block length the study "
-        "chose (ring) and the sequence model's standard error (dashed). A curve that still rises at the "
+        "chose (ring) and the sequence model's standard error (dashed; dotted where the sequence does not "
+        "determine the model's memory, which then does not set the headline). A curve that still rises at the "
         "longest blocks is memory comparable to the sequence: there the bootstrap alone understates the "
         "interval and the sequence model sets the headline.",
         F.sampling_se({ms.label: ms.summary["sampling"] for ms in models.values()})))
