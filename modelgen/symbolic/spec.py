@@ -524,13 +524,16 @@ class ModelFile:
             return (self.text(value, "expression", where), *self.unit_and_description(value, where))
         raise self.fail(where, f"expected an expression string or table, got {type(value).__name__}")
 
-    def conditions(self, names: set[str], coordinates: set[str]) -> tuple[Condition, ...]:
-        entries = self.doc.get("validity", [])
+    def conditions(self, names: set[str], coordinates: set[str], key: str = "validity",
+                   entries=None) -> tuple[Condition, ...]:
+        """The array of tables ``[[key]]`` (``entries``: its value when it sits inside another
+        table, e.g. ``[[admissible.conditions]]``), each ``{condition, reason}``, parsed."""
+        entries = self.doc.get(key, []) if entries is None else entries
         if not isinstance(entries, list):
-            raise self.fail("validity", "expected an array of tables [[validity]]")
+            raise self.fail(key, f"expected an array of tables [[{key}]]")
         out = []
         for index, entry in enumerate(entries):
-            where = f"validity[{index}]"
+            where = f"{key}[{index}]"
             if not isinstance(entry, dict):
                 raise self.fail(where, "expected a table {condition = ..., reason = ...}")
             self.unknown_keys(entry, {"condition", "reason"}, where)
@@ -806,25 +809,13 @@ def _admissible(file: ModelFile, law: LawSpec) -> AdmissibleSpec:
         if not lo <= law.parameters[pname].default <= hi:
             raise file.fail(where, f"the default {law.parameters[pname].default:g} lies outside [{lo:g}, {hi:g}]")
         bounds[pname] = (lo, hi)
-    entries = table.get("conditions", [])
-    if not isinstance(entries, list):
-        raise file.fail("admissible.conditions", "expected an array of tables [[admissible.conditions]]")
-    conditions = []
-    for index, entry in enumerate(entries):
-        where = f"admissible.conditions[{index}]"
-        if not isinstance(entry, dict):
-            raise file.fail(where, "expected a table {condition = ..., reason = ...}")
-        file.unknown_keys(entry, {"condition", "reason"}, where)
-        text = file.text(entry, "condition", where)
-        tree = expressions.parse_condition(text, source=file.source, key=f"{where}.condition", names=set(params))
-        reason = file.text(entry, "reason", where, required=False, default=f"violates {text}")
-        conditions.append(Condition(text, tree, reason, file.source))
+    conditions = file.conditions(set(params), set(), "admissible.conditions", table.get("conditions", []))
     relax = table.get("relax", False)
     if not isinstance(relax, bool):
         raise file.fail("admissible.relax", f"expected true or false, got {relax!r}")
     if relax and not law.states:
         raise file.fail("admissible.relax", "the law has no states: there are no own dynamics to relax")
-    return AdmissibleSpec(bounds, tuple(conditions), relax)
+    return AdmissibleSpec(bounds, conditions, relax)
 
 
 def _bands(file: ModelFile, law: LawSpec) -> tuple[str, ...]:
