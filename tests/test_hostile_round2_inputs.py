@@ -32,15 +32,9 @@ def one_line(capsys, argv, status=2) -> str:
 def data(tmp_path_factory) -> Path:
     """12 applications of 200 samples at t = 10 app + (0 … 2 s): COF 0.4 + 0.02 sin + noise,
     temperature 60 + 2 t °C."""
-    path = tmp_path_factory.mktemp("procedure") / "p.csv"
-    rng = np.random.default_rng(11)
-    rows = ["time,application,mu,temperature,normal_force,velocity"]
-    t = np.arange(N_SAMPLES) / 100.0
-    for app in range(1, N_APPS + 1):
-        mu = 0.4 + 0.02 * np.sin(t + app) + 0.002 * rng.standard_normal(N_SAMPLES)
-        rows += [f"{ti:.3f},{app},{m:.5f},{60 + 2 * ti:.3f},1000,1.0" for ti, m in zip(t + 10.0 * app, mu)]
-    path.write_text("\n".join(rows) + "\n")
-    return path
+    from tiny_models import write_procedure_csv
+
+    return write_procedure_csv(tmp_path_factory.mktemp("procedure") / "p.csv", N_APPS, N_SAMPLES, seed=11)
 
 
 def _model(folder: Path, name: str, law_text: str, defaults: str = "") -> Path:

@@ -12,7 +12,6 @@ import json
 import os
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from modelgen.atomic import StagedFolder
@@ -50,14 +49,9 @@ PNG = b"\x89PNG\r\n\x1a\n" + b"\x00\x00\x00\x0dIHDR" + bytes(17) + b"a user's ow
 
 
 def _procedure(path: Path, n_apps: int = 12, n: int = 200) -> Path:
-    rng = np.random.default_rng(3)
-    rows = ["time,application,mu,temperature,normal_force,velocity"]
-    t = np.arange(n) / 100.0
-    for app in range(1, n_apps + 1):
-        mu = 0.4 + 0.02 * np.sin(t + app) + 0.002 * rng.standard_normal(n)
-        rows += [f"{ti:.3f},{app},{m:.5f},{60 + 2 * ti:.3f},1000,1.0" for ti, m in zip(t + 10.0 * app, mu)]
-    path.write_text("\n".join(rows) + "\n")
-    return path
+    from tiny_models import write_procedure_csv
+
+    return write_procedure_csv(path, n_apps, n, seed=3)
 
 
 def _marked(folder: Path, command: str, files: dict) -> None:

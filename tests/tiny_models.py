@@ -117,3 +117,19 @@ def model_file_error(path) -> str:
     message = str(info.value)
     assert "\n" not in message
     return message
+
+
+def write_procedure_csv(path: Path, n_apps: int = 12, n: int = 200, seed: int = 0) -> Path:
+    """A small measurement file in the reader's plain CSV: ``n_apps`` applications of ``n``
+    samples at t = 10 app + (0 ... n/100 s), COF 0.4 + 0.02 sin + noise 0.002, temperature
+    60 + 2 t °C, normal force 1000 N, speed 1 m/s."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    rows = ["time,application,mu,temperature,normal_force,velocity"]
+    t = np.arange(n) / 100.0
+    for app in range(1, n_apps + 1):
+        mu = 0.4 + 0.02 * np.sin(t + app) + 0.002 * rng.standard_normal(n)
+        rows += [f"{ti:.3f},{app},{m:.5f},{60 + 2 * ti:.3f},1000,1.0" for ti, m in zip(t + 10.0 * app, mu)]
+    path.write_text("\n".join(rows) + "\n")
+    return path
