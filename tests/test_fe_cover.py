@@ -19,6 +19,7 @@ import scipy.linalg
 import scipy.sparse as sp
 
 import modelgen
+import modelgen.paths
 from modelgen.cli import main
 from modelgen.fe import cea
 from modelgen.fe.cea import CEAOptions, in_region, solve_region
@@ -41,14 +42,21 @@ def qz_region(M, D, K, region) -> np.ndarray:
 
 
 def discrepancy(found: np.ndarray, reference: np.ndarray) -> float:
-    """Largest relative distance from a reference eigenvalue to the nearest found one;
-    inf when the counts differ."""
+    """Largest distance from a reference eigenvalue to the nearest found one, relative to
+    max(|lambda|, 1 1/s); inf when the counts differ.
+
+    An eigenvalue much smaller than the matrices' scale (here |lambda| ~ 1e-3 1/s beside
+    1.4e4 1/s) has only absolute accuracy, about eps times that scale over the eigenvalue
+    gap; relative to itself it differs between CPUs in the eighth digit (1.3e-8 on one,
+    below 1e-8 on another). Below 1 1/s the bar is therefore absolute: 1e-8 1/s, far below
+    any growth rate a verdict could depend on."""
     if found.size != reference.size:
         return np.inf
     if not reference.size:
         return 0.0
-    gaps = np.abs(reference[:, None] - found[None, :]).min(axis=1) / np.abs(reference)
-    back = np.abs(found[:, None] - reference[None, :]).min(axis=1) / np.abs(found)
+    floor = 1.0
+    gaps = np.abs(reference[:, None] - found[None, :]).min(axis=1) / np.maximum(np.abs(reference), floor)
+    back = np.abs(found[:, None] - reference[None, :]).min(axis=1) / np.maximum(np.abs(found), floor)
     return float(max(gaps.max(), back.max()))
 
 

@@ -19,7 +19,9 @@ every application keeps its own iterate, curvature matrix (dim x dim), step leng
 stopping test, and each iteration is one batched call of the caller's ``objective`` with
 every active application's point and gradient stencil. An application stops at a
 first-order (KKT) point of its box: the gain the projected gradient still promises over
-the distance to the box is below half the "moved" tolerance, ``1e-7 (1 + |max Re|)``.
+the distance to the box is below ``5e-8 (1 + |max Re|)``. The summary counts an extreme as
+"moved" when it improved by more than ``1e-4 (1 + |max Re|)`` and gives the largest
+relative gain per level (``largest_gain``).
 A grid extreme that is already one (typically a corner whose slopes point outwards) is
 confirmed with a single gradient evaluation.
 
@@ -60,8 +62,11 @@ _STEP = 1e-4          # finite-difference step in the scaled coordinates (box ha
 _MAXITER = 50         # quasi-Newton iterations per application
 _BACKTRACK = 20       # step halvings per iteration
 _ARMIJO = 1e-4        # sufficient-decrease constant of the backtracking
-_MOVED_RTOL = 1e-7    # an extreme "moved" when improved by more than this times 1 + |max Re|
-_GAIN_RTOL = 0.5 * _MOVED_RTOL   # first-order gain below which a point counts as stationary
+_GAIN_RTOL = 5e-8     # first-order gain below which a point counts as stationary (times 1 + |max Re|)
+# An extreme "moved" when improved by more than this times 1 + |max Re| (1/s). Gains below it
+# are far from anything a verdict depends on and come from the optimiser's path, which
+# differs between CPUs in the last digits (gains of 1e-6 appear on one machine, 0 on another).
+_MOVED_RTOL = 1e-4
 
 
 @dataclass
@@ -94,6 +99,15 @@ class ExtremesCheck:
         """Applications (m,) whose min or max moved at each level."""
         return np.sum((self._moved_lo() | self._moved_hi()), axis=1)
 
+    @property
+    def largest_gain(self) -> np.ndarray:
+        """Largest improvement (m,) of a min or max over the grid's, relative to 1 + |grid value|."""
+        with np.errstate(invalid="ignore"):
+            lo = (self.grid_lower - self.lower) / (1.0 + np.abs(self.grid_lower))
+            hi = (self.upper - self.grid_upper) / (1.0 + np.abs(self.grid_upper))
+        both = np.where(np.isfinite(lo), lo, 0.0), np.where(np.isfinite(hi), hi, 0.0)
+        return np.maximum(both[0].max(axis=1, initial=0.0), both[1].max(axis=1, initial=0.0))
+
     def _moved_lo(self) -> np.ndarray:
         return _improved(self.lower, self.grid_lower, -1.0)
 
@@ -107,6 +121,8 @@ class ExtremesCheck:
             "moved": [int(c) for c in self.moved],
             "moved_min": [int(c) for c in self.moved_min],
             "moved_max": [int(c) for c in self.moved_max],
+            "moved_tolerance": _MOVED_RTOL,
+            "largest_gain": [float(g) for g in self.largest_gain],
             "verdicts_changed": [int(c) for c in self.verdicts_changed],
             "any_verdict_changed": bool(np.any(self.verdicts_changed > 0)),
             "lower": [float(x) for x in self.p_lo],
