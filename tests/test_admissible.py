@@ -111,6 +111,7 @@ def nonlaw_study(tmp_path_factory):
     return run_study(path, options=options)
 
 
+@pytest.mark.slow
 def test_a_law_that_does_not_describe_the_data_is_never_ok_outside_its_region_and_says_so(nonlaw_study):
     ms = nonlaw_study.models["hoffmann_ostermeyer"]
     bounds = modelgen.load_model("hoffmann_ostermeyer").law.admissible["bounds"]
@@ -131,6 +132,7 @@ def test_a_law_that_does_not_describe_the_data_is_never_ok_outside_its_region_an
     assert max(r["adequacy"]["median"]["structured"].values()) > 0.6
 
 
+@pytest.mark.slow
 def test_the_constant_law_beside_it_is_still_determined(nonlaw_study):
     r = nonlaw_study.summary["results"]["hoffmann_coulomb"]
     assert r["p_stable"]["determined"] is True and r["adequacy"]["verdict"] == "adequate"
@@ -138,6 +140,7 @@ def test_the_constant_law_beside_it_is_still_determined(nonlaw_study):
     assert np.isfinite(r["p_stable"]["nominal"])
 
 
+@pytest.mark.slow
 def test_on_the_laws_own_data_the_verdict_is_adequate():
     from lawdata import law_procedure
     from modelgen.identify.fit import fit_application, prepare

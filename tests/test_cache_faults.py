@@ -111,6 +111,7 @@ def test_generated_numpy_module(cache, damage):
     assert staleness.content_hash(target) is not None and "def state_matrix(" in target.read_text()
 
 
+@pytest.mark.slow
 def test_compiled_library_with_a_garbage_header_is_rebuilt_in_a_new_process(cache):
     """A fresh process would have died with 'invalid ELF header'; now it warns, rebuilds and agrees."""
     path, clean, folder = cache

@@ -20,6 +20,7 @@ def test_help_lists_every_command():
         assert f"  {name}" in result.stdout
 
 
+@pytest.mark.slow
 def test_docs_writes_the_derived_equation_pages(tmp_path):
     result = modelgen("docs", "--out", str(tmp_path))
     assert result.returncode == 0, result.stderr

@@ -25,6 +25,7 @@ CHILD = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_four_processes_build_the_same_library(tmp_path):
     # the processes share a cache without compiled libraries; the derivation is copied in,
     # so what they race for is the build, not sympy

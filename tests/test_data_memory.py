@@ -34,6 +34,7 @@ def big_file(tmp_path_factory):
     return path
 
 
+@pytest.mark.slow
 def test_streaming_peak_memory(big_file):
     # VmHWM is the peak of the child's own memory; ru_maxrss would also count the parent's
     # resident size at fork time (Linux keeps the high-water mark across exec)

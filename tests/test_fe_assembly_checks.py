@@ -129,6 +129,7 @@ def test_a_dof_unconnected_at_the_parameters_is_named_before_any_solve(tmp_path,
     assert "singular" in err
 
 
+@pytest.mark.slow
 def test_sensitivity_to_an_assumed_parameter_gives_p_stable_per_value(tmp_path):
     """kappa_R scales the circulatory term of the 220-DOF example: P(stable) of the nominal
     sets at each value equals full solves at that value, set by set."""

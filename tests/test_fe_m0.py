@@ -20,6 +20,7 @@ def model(tmp_path_factory):
     return modelgen.load_model(m0.write_model(FOLDER, tmp_path_factory.mktemp("m0")))
 
 
+@pytest.mark.slow
 def test_m0_full_solve_in_the_band(model):
     assert model.system.n == 4669
     ev = model.evaluator()
@@ -66,6 +67,7 @@ def test_m0_assembly_equals_an_independent_one_at_mu_03_and_06(model):
     assert abs(friction).max() <= 1e-13 * abs(m["DR"]).max() / omega
 
 
+@pytest.mark.slow
 def test_m0_eigenpairs_at_mu_06_are_those_of_an_independent_assembly(model):
     """modelgen's region eigenpairs at (4 pi, 0.6) have a backward error at round-off in
     the independently assembled QEP (an assembly of another friction convention fails by

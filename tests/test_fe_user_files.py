@@ -256,6 +256,7 @@ def test_a_reduction_tolerance_outside_0_1_is_refused_before_any_solve(tmp_path,
         model.reduced(snapshots={"mu": [0.3, 0.5]}, tol=tol)
 
 
+@pytest.mark.slow
 def test_a_study_whose_every_set_violates_a_validity_condition_names_that_condition(tmp_path, capsys):
     from modelgen.cli import main
 

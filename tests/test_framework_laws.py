@@ -116,6 +116,7 @@ def _run(tmp_path, data, models):
     ("hoffmann_stribeck", "stop", (2.0, 4.0)),
     ("hoffmann_ratestate", "steps", RATE_STATE_SPEEDS),
 ])
+@pytest.mark.slow
 def test_run_on_a_procedure_that_excites_the_law(tmp_path, model, kind, speeds):
     apps, _ = law_procedure(model, kind, n_apps=5, seed=14, duration=10.0, speeds=speeds, fixed=("v_0",))
     data = tmp_path / "procedure.parquet"
@@ -135,6 +136,7 @@ def test_run_on_a_procedure_that_excites_the_law(tmp_path, model, kind, speeds):
             assert float(row["band_mu_lo"]) <= 0 <= float(row["band_mu_hi"])
 
 
+@pytest.mark.slow
 def test_run_with_the_three_dof_mechanics(tmp_path):
     data = tmp_path / "procedure.parquet"
     synthesize(data, n_applications=4, seed=2, duration=20.0)

@@ -36,6 +36,7 @@ def test_library_is_built_from_the_law(stops):
     assert found.expected == {"mu": sorted(["mu", "T_p", "mu*r"]), "T_p": sorted(["1", "T_p", "r"])}
 
 
+@pytest.mark.slow
 def test_stop_brakings_reveal_the_ostermeyer_structure(stops):
     law = registry.model("hoffmann_ostermeyer").law
     found = [discover(a, law) for a in stops]
@@ -59,6 +60,7 @@ def modulated(stops):
     return out
 
 
+@pytest.mark.slow
 def test_pooling_recovers_the_law_where_single_applications_cannot(modulated):
     law = registry.model("hoffmann_ostermeyer").law
     found = discover_procedure(modulated, law)
@@ -87,6 +89,7 @@ def test_discovery_options_are_checked():
         DiscoveryOptions(consistency=float("nan"))
 
 
+@pytest.mark.slow
 def test_fit_discover_writes_terms_per_application(stops, tmp_path):
     held, _ = law_procedure("hoffmann_ostermeyer", "steps", n_apps=1, seed=5, duration=40.0, speeds=(6.0,),
                             nominal=TRIBOMETER)
@@ -112,6 +115,7 @@ def test_fit_discover_writes_terms_per_application(stops, tmp_path):
     assert alone.structure == {} and all(d.source == {"mu": "application", "T_p": "application"} for d in alone)
 
 
+@pytest.mark.slow
 def test_negative_control_a_stribeck_truth_is_outside_the_library(tmp_path):
     """Stop brakings whose coefficient is a Stribeck curve of the speed: no polynomial rate
     of (mu, T_p, r) has coefficients that agree across them, and discovery says so instead

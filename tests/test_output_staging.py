@@ -104,6 +104,7 @@ def _procedure_csv(path: Path, n_apps: int = 48, n_samples: int = 400, rate: flo
     return path
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
 def test_a_run_killed_part_way_leaves_the_folder_as_it_was(tmp_path, sig):
     data = _procedure_csv(tmp_path / "procedure.csv")

@@ -10,6 +10,8 @@ import pytest
 
 from modelgen.cli import main
 
+pytestmark = pytest.mark.slow   # every test shares one whole-study fixture
+
 FAILED_APP = 5
 BRIDGED_APP = 7
 

@@ -196,6 +196,7 @@ def test_parameter_named_like_a_derived_symbol_is_refused(hoffmann, capsys, name
     assert "hoffmann.toml" in err[0] and f"parameters.{name}" in err[0] and meaning in err[0]
 
 
+@pytest.mark.slow
 def test_model_named_mg_compiles_beside_the_kernel(tmp_path):
     """Generated C symbols carry the prefix mgm_, the kernel's mg_: a model named mg used to clash."""
     import modelgen

@@ -43,6 +43,7 @@ def _ar1_plus_noise(rng, n, tau, share):
     return math.sqrt(share) * e + math.sqrt(1 - share) * rng.standard_normal(n)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("tau, share", [(None, 0.0), (15.0, 0.6)])
 def test_standard_error_is_calibrated_on_sequences_with_known_memory(monkeypatch, tau, share):
     """Spread of P over 60 independent sequences against the mean reported standard error:
@@ -115,6 +116,7 @@ def test_a_sequence_that_cannot_tell_its_memory_keeps_the_bootstrap_and_says_so(
     assert "does not determine its own memory" in s["why"] and "too narrow" in s["why"]
 
 
+@pytest.mark.slow
 def test_a_models_interval_does_not_depend_on_the_other_models(tmp_path_factory):
     from modelgen.data import synthesize
     from modelgen.uq.study import StudyOptions, run_study

@@ -101,6 +101,7 @@ def _run(data, out, *extra):
     return summary, rows
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("choice", ["per-application", "model"])
 def test_operating_point_choices_run_end_to_end(tiny, tmp_path, choice):
     # only the Ostermeyer law is asserted on: the study of that one model is enough
