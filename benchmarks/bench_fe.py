@@ -183,7 +183,7 @@ def baseline_map(model, full, n: int, dimension: int, check: dict) -> dict:
 
 def default_study(path, ranges: dict | None = None) -> dict:
     from modelgen.fe.study import FEStudyOptions
-    from modelgen.uq.progress import Stages
+    from modelgen.runtime.progress import Stages
     from modelgen.uq.study import StudyOptions, run_study
 
     stages = Stages()

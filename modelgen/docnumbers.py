@@ -156,7 +156,7 @@ def main(argv=None) -> int:
                 return 1
             print(f"numbers up to date in {len(files)} file(s)")
             return 0
-        from .atomic import write_text
+        from .runtime.atomic import write_text
 
         for path in files:
             new, changes = render(path.read_text(encoding="utf-8"), summary, str(path))

@@ -18,7 +18,7 @@ import warnings
 from pathlib import Path
 
 from . import paths
-from .atomic import write_bytes
+from .runtime.atomic import write_bytes
 from .errors import UserError
 from .symbolic.spec import ModelSpec, Parameter, read_model
 

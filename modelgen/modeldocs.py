@@ -65,7 +65,7 @@ def write_docs(models, out_dir=None, check: bool = False) -> list[Path]:
     ``docs/models``; without a checkout and without ``out_dir`` nothing is done.
     """
     from . import paths
-    from .atomic import write_text
+    from .runtime.atomic import write_text
 
     if out_dir is None:
         out_dir = paths.docs_models_dir()

@@ -71,7 +71,7 @@ def marker_text(folder: Path, command: str) -> str:
 
 def write_marker(folder: Path, command: str) -> Path:
     """Write :data:`MARKER` into ``folder`` (a staging folder, just before it is committed)."""
-    from .atomic import write_text
+    from .runtime.atomic import write_text
 
     return write_text(folder / MARKER, marker_text(Path(folder), command))
 

@@ -152,7 +152,7 @@ def test_usage_errors_are_one_line(capsys, argv):
 
 def test_a_dying_worker_is_a_recorded_reason_or_one_line():
     from modelgen.errors import ExecutionError
-    from modelgen.uq.executor import ProcessExecutor
+    from modelgen.runtime.executor import ProcessExecutor
 
     with ProcessExecutor(2) as executor:
         out = executor.map(os._exit, [3, 4], on_error=lambda item, exc: f"failed {item}: {type(exc).__name__}")

@@ -435,7 +435,7 @@ def test_killed_synth_leaves_nothing(tmp_path):
 
 
 def test_stale_temporaries_of_dead_processes_are_removed(tmp_path, monkeypatch):
-    from modelgen import atomic
+    from modelgen.runtime import atomic
 
     monkeypatch.setattr(atomic, "_can_link_unnamed", lambda folder: False)     # named temporaries
     target = tmp_path / "p.parquet"

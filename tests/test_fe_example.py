@@ -145,7 +145,7 @@ def test_cea_command_says_when_its_shift_budget_leaves_the_region_uncovered(tmp_
 
 
 def test_full_solves_through_an_executor(example):
-    from modelgen.uq.executor import Executor
+    from modelgen.runtime.executor import Executor
 
     ev = example["coulomb"].evaluator()
     params = {"mu": [0.2, 0.7]}

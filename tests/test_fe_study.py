@@ -10,7 +10,7 @@ import modelgen
 from modelgen.cli import main
 from modelgen.fe.example import write_example
 from modelgen.fe.study import FEStability, FEStudyOptions, stratified, unstable_modes
-from modelgen.uq.executor import Executor
+from modelgen.runtime.executor import Executor
 
 RANGE = (30.0, 90.0)
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from modelgen.atomic import StagedFolder
+from modelgen.runtime.atomic import StagedFolder
 from modelgen.cli import main
 from modelgen.errors import UserError
 from modelgen.provenance import MARKER, is_modelgen_figure, marker_text

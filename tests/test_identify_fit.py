@@ -195,7 +195,7 @@ def test_failed_application_is_kept_with_its_reason(prepared):
 
 
 def test_fits_pickle_and_map_over_an_executor(prepared, law):
-    from modelgen.uq.executor import Executor
+    from modelgen.runtime.executor import Executor
 
     proc = synth.generate(3, seed=2)
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from modelgen.atomic import StagedFolder, recover_stale
+from modelgen.runtime.atomic import StagedFolder, recover_stale
 from modelgen.errors import UserError
 from modelgen.provenance import MARKER, marker_text
 
@@ -65,7 +65,7 @@ def test_a_failure_leaves_the_folder_as_it_was(tmp_path):
 
 
 def test_stale_staging_of_a_dead_run_is_removed_and_a_moved_folder_restored(tmp_path):
-    from modelgen.atomic import _host
+    from modelgen.runtime.atomic import _host
 
     pid = _dead_pid()
     out = tmp_path / "study"

@@ -25,7 +25,7 @@ def test_user_mistakes_exit_2(args, message, tmp_path, capsys):
 def test_progress_lines_without_tty():
     import io
 
-    from modelgen.uq.progress import Stages
+    from modelgen.runtime.progress import Stages
 
     stream = io.StringIO()
     stages = Stages(stream=stream)
@@ -45,7 +45,7 @@ def test_progress_lines_without_tty():
 def test_progress_bar_on_a_terminal():
     import io
 
-    from modelgen.uq.progress import Stages
+    from modelgen.runtime.progress import Stages
 
     class Tty(io.StringIO):
         def isatty(self):

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from modelgen.uq import bootstrap, cdf, executor, fuzzy
+from modelgen.runtime import executor
+from modelgen.uq import bootstrap, cdf, fuzzy
 
 
 def test_ecdf_and_p_stable_skip_nan():

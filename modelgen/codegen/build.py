@@ -28,7 +28,7 @@ import warnings
 from pathlib import Path
 
 from .. import paths
-from ..atomic import atomic_path, write_text
+from ..runtime.atomic import atomic_path, write_text
 from ..errors import BuildError
 
 BASE_FLAGS = ("-O2", "-fPIC", "-shared", "-fno-math-errno", "-std=c99", "-D_DEFAULT_SOURCE")

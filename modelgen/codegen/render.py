@@ -16,7 +16,7 @@ from pathlib import Path
 import jinja2
 
 from .. import paths, staleness
-from ..atomic import write_text
+from ..runtime.atomic import write_text
 from .backends import all_backends, statements
 
 _PACKAGE = Path(__file__).resolve().parent.parent

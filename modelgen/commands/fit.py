@@ -82,7 +82,7 @@ def command(data, profile, model, out, columns, jobs, refine, strategy, discover
         from ..identify.discovery import DiscoveryOptions
 
         DiscoveryOptions(degree=discover_degree, **settings)   # bad settings fail before any work
-    from ..atomic import StagedFolder
+    from ..runtime.atomic import StagedFolder
 
     inputs = [("--data", d) for d in data or ()] + [("--model", model)]
     with StagedFolder(out, "fit", inputs=inputs) as staging:  # before any work
@@ -125,8 +125,8 @@ def _fit(source, column_map, reading, model_obj, jobs, options, discover, discov
     prepared = with_values(prepare(law), values or {})
     procedure.require_usable()
     workers = opt.usable_cpus() if jobs == 0 else jobs
-    from ..uq.executor import Executor, ProcessExecutor
-    from ..uq.progress import Stages
+    from ..runtime.executor import Executor, ProcessExecutor
+    from ..runtime.progress import Stages
 
     import sys
 
@@ -187,7 +187,7 @@ def _report_discovery(found, out_dir) -> None:
 def _write_csv(target, rows, default_fields):
     import csv
 
-    from ..atomic import atomic_path
+    from ..runtime.atomic import atomic_path
 
     fields = list(rows[0]) if rows else default_fields
     with atomic_path(target) as tmp, open(tmp, "w", newline="") as fh:

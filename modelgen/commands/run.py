@@ -85,14 +85,14 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     CDFs, bootstrap) and the model-error band (fuzzy alpha-cuts), and writes the results
     and a self-contained report.html into OUT.
     """
-    from ..atomic import StagedFolder, write_text
+    from ..runtime.atomic import StagedFolder, write_text
     from ..data import parse_column_mapping
     from ..report.equations import model_equations
     from ..report.write import summary_json, write_outputs
     from .. import registry
-    from ..uq.executor import make_executor
+    from ..runtime.executor import make_executor
     from ..uq.operating import check_declarations
-    from ..uq.progress import Stages
+    from ..runtime.progress import Stages
     from ..uq.study import StudyOptions, check_matrix_options, run_study
 
     # every argument is checked before any work: options, models, columns, output folder, scheduler

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic import atomic_path
+from ..runtime.atomic import atomic_path
 from ..errors import UserError
 
 

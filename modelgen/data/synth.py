@@ -16,7 +16,7 @@ The generator
    the rig artefacts of :mod:`.artefacts`,
 4. writes the measurement file and ``<stem>.truth.parquet`` in chunks of applications
    (memory does not grow with the procedure), both through temporary files that are
-   moved into place at the end (:mod:`modelgen.atomic`).
+   moved into place at the end (:mod:`modelgen.runtime.atomic`).
 
 Random streams (from ``seed``): parameters, model error, sensor noise, sensor drift and
 artefacts are independent, so switching the model error or the artefacts off keeps
@@ -579,7 +579,7 @@ def check_output(path) -> Path:
     that would overwrite a file this generator did not write (an existing measurement file
     is replaced only when it, or for a CSV file its truth file, carries the generator's
     metadata; an existing truth file only when it does)."""
-    from .. import atomic
+    from ..runtime import atomic
 
     path = Path(path)
     atomic.check_target(path)
@@ -699,7 +699,7 @@ def synthesize(path, n_applications: int | None = None, seed: int = 0, duration:
     files and moved into place, the truth first; an interrupted call leaves neither a
     half-written file nor a temporary one. Deterministic for a seed.
     """
-    from .. import atomic
+    from ..runtime import atomic
 
     path = check_output(path)
     gen = _generator(n_applications, seed, duration, rate, model_error, artefacts, procedure, schedule, law,

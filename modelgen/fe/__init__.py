@@ -14,7 +14,7 @@
 | ``reduce`` | POD reduction from eigenvector snapshots; the batched dense reduced evaluator |
 | ``stability`` | stability maps over parameter grids, their figure, the study's max-Re step |
 | ``example`` | a small FE-like brake (pad on an elastic disc strip) written as model files |
-| ``tasks`` | picklable tasks for :mod:`modelgen.uq.executor` |
+| ``tasks`` | picklable tasks for :mod:`modelgen.runtime.executor` |
 
 See ``docs/fe.md``.
 """

@@ -90,7 +90,7 @@ class SparseEvaluator(MatrixEvaluator):
 
     def solve(self, params, region=None, vectors: bool = False, executor=None) -> list[CEAResult]:
         """A :class:`~modelgen.fe.cea.CEAResult` per set. ``executor``: a
-        :class:`modelgen.uq.executor.Executor` spreading the sets over processes or Dask."""
+        :class:`modelgen.runtime.executor.Executor` spreading the sets over processes or Dask."""
         return self.solve_sets(self.parameter_array(params), resolve_region(region, self.region), vectors, executor)
 
     def solve_sets(self, P: np.ndarray, region, vectors: bool = False, executor=None) -> list[CEAResult]:

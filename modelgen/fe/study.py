@@ -48,7 +48,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import UserError
-from ..uq.progress import Stages
+from ..runtime.progress import Stages
 from .cea import CEAOptions
 from .evaluator import SparseEvaluator, max_real_of, resolve_region
 from .stability import DIVERGENCE, FLUTTER, MARGINAL, classify, decisive_max_real, verdict
@@ -186,7 +186,7 @@ class FEStability:
     def __init__(self, model, options: FEStudyOptions | None = None, seed: int = 0, executor=None, log=None,
                  stage=None):
         """``log(message)`` reports steps; ``stage(name, total=n)`` (as
-        :meth:`modelgen.uq.progress.Stages.stage`) times the long batched evaluation and
+        :meth:`modelgen.runtime.progress.Stages.stage`) times the long batched evaluation and
         shows its progress over the ``n`` sets."""
         self.model = model
         self.options = options or FEStudyOptions()

@@ -451,7 +451,7 @@ def discover_procedure(procedure, law, degree: int = 3, options=None, settings=N
         for app in apps:
             collect.absorb(_chunk((setup, [app], opts, settings)))
     else:
-        from ..uq.executor import chunks
+        from ..runtime.executor import chunks
 
         tasks = [(setup, part, opts, settings) for part in chunks(apps, chunk_size)]
         step = max(1, 4 * int(getattr(executor, "workers", 1) or 1))

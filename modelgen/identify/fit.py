@@ -315,7 +315,7 @@ def fit_procedure(procedure, law, executor=None, options=None, chunk_size: int =
     ``law``: one law (``FrictionLaw`` or :class:`PreparedLaw`) -> list of
     :class:`ApplicationFit`; or a mapping name -> law -> list of dicts name -> record.
     ``executor``: anything with ``map(fn, items)`` returning results in order
-    (:mod:`modelgen.uq.executor`); ``None`` runs in this process. Tasks are chunks of
+    (:mod:`modelgen.runtime.executor`); ``None`` runs in this process. Tasks are chunks of
     ``chunk_size`` consecutive applications; the prepared laws travel with each task.
     Parameters a law declares ``shared`` are then fitted jointly (:func:`fit_shared`).
     """
@@ -328,7 +328,7 @@ def fit_procedure(procedure, law, executor=None, options=None, chunk_size: int =
     if executor is None:
         rows = fit_applications(apps, laws, opts, finish)
     else:
-        from ..uq.executor import chunks
+        from ..runtime.executor import chunks
 
         tasks = [(laws, part, opts, finish) for part in chunks(list(apps), chunk_size)]
         kwargs = {"progress": progress} if progress is not None else {}

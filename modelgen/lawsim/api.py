@@ -97,7 +97,7 @@ class LawSimulation:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        from ..atomic import write_bytes, write_text
+        from ..runtime.atomic import write_bytes, write_text
 
         path = Path(path)
         suffix = path.suffix.lower()

@@ -1,7 +1,7 @@
 """Write a study's outputs into a folder: summary.json, applications.csv, PNG figures,
 report.html. Every file is written atomically (temporary file + ``os.replace``); the
 ``run`` command writes them into a staging folder that replaces the output folder as a
-whole (:class:`modelgen.atomic.StagedFolder`, which also writes the folder's provenance
+whole (:class:`modelgen.runtime.atomic.StagedFolder`, which also writes the folder's provenance
 marker, :mod:`modelgen.provenance`)."""
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from . import figures as F
-from ..atomic import write_bytes, write_text
+from ..runtime.atomic import write_bytes, write_text
 from ..data.validate import READER_COLUMNS
 from .html import FigureItem, render
 

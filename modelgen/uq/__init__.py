@@ -7,5 +7,5 @@ model-error band of each application as a triangular fuzzy number, propagated by
 alpha-cuts (:mod:`.fuzzy`), with a local optimisation that checks the grid's extremes
 (:mod:`.extremes`). Identification uncertainty: per-application parameter covariances
 propagated to max Re (:mod:`.propagation`). Work is spread over one executor interface
-(:mod:`.executor`); :mod:`.study` runs the whole study.
+(:mod:`modelgen.runtime.executor`); :mod:`.study` runs the whole study.
 """

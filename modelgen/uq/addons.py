@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import checks, decomposition, operating
-from .progress import Stages
+from ..runtime.progress import Stages
 
 
 @dataclass

@@ -29,8 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from . import adequacy, bootstrap, cdf, fuzzy, longrun, sampling
-from .executor import Executor, chunks
-from .progress import Stages
+from ..runtime.executor import Executor, chunks
+from ..runtime.progress import Stages
 from .. import registry
 from .addons import run_addons
 from .tasks import AppRecord, failed_chunk, fit_chunk, law_of, mc_chunk, prepared_law

@@ -130,7 +130,7 @@ def _finish(model: str, estimator, alphas) -> AppRecord:
 def failed_chunk(task: tuple, exc: BaseException) -> list[AppRecord]:
     """Records for a :func:`fit_chunk` task whose worker failed: every application of the
     chunk, for every model, with the reason (the executor's ``on_error``)."""
-    from .executor import describe_failure
+    from ..runtime.executor import describe_failure
 
     laws, apps, _, _ = task
     reason = f"worker failed: {describe_failure(exc)}"

@@ -26,7 +26,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from .errors import UserError
+from ..errors import UserError
 
 
 def _umask() -> int:
@@ -131,7 +131,7 @@ class StagedFolder:
         self._check_parent(text)
         recover_stale(self.target)
         self._check_target(text)
-        from .provenance import check_inputs_outside
+        from ..provenance import check_inputs_outside
 
         check_inputs_outside(self.target, inputs, option, text)
         tag = f".{self.target.name}.staging-{_host()}-{os.getpid()}-"
@@ -151,7 +151,7 @@ class StagedFolder:
             raise UserError(f"{self.option}: {str(self.parent)!r} is not a folder")
 
     def _check_target(self, text: str) -> None:
-        from .provenance import check_replaceable
+        from ..provenance import check_replaceable
 
         target = self.target
         if not target.exists() and not target.is_symlink():
@@ -170,7 +170,7 @@ class StagedFolder:
     def commit(self) -> Path:
         """Write the provenance marker, then put the staged folder in place of the target (one
         rename or an atomic exchange)."""
-        from .provenance import check_replaceable, write_marker
+        from ..provenance import check_replaceable, write_marker
 
         write_marker(self.path, self.command)
         if self.target.is_dir() and not self.target.is_symlink():
