@@ -183,9 +183,11 @@ def baseline_map(model, full, n: int, dimension: int, check: dict) -> dict:
 
 def default_study(path, ranges: dict | None = None) -> dict:
     from modelgen.fe.study import FEStudyOptions
+    from modelgen.runtime import logs
     from modelgen.runtime.progress import Stages
     from modelgen.uq.study import StudyOptions, run_study
 
+    logs.configure()   # the stage lines on stderr
     stages = Stages()
     fe = FEStudyOptions(ranges=ranges or {})
     t, result = timed(lambda: run_study(None, options=StudyOptions(models=(str(path),), fe=fe), stages=stages))

@@ -3,8 +3,10 @@
 Each command lives in its own module under ``modelgen.commands`` and is registered here.
 A :class:`modelgen.errors.UserError` becomes one line on stderr and exit status 2 (an
 :class:`~modelgen.errors.ExecutionError` exit status 1); a failed C build one line and
-status 1. ``SIGTERM`` ends a command like Ctrl-C does, through its clean-up code (a
-staged output folder is removed), with status 143.
+status 1. Stage and progress lines go through :mod:`logging` (``modelgen -q``/``-v`` or a
+command's own ``--quiet``/``-v``: :mod:`modelgen.runtime.logs`). ``SIGTERM`` ends a
+command like Ctrl-C does, through its clean-up code (a staged output folder is removed),
+with status 143.
 """
 
 from __future__ import annotations
@@ -47,13 +49,18 @@ class _LazyGroup(click.Group):
 
 @click.group(cls=_LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="modelgen")
-def cli():
+@click.option("-q", "--quiet", is_flag=True, help="No progress output (warnings and errors only).")
+@click.option("-v", "--verbose", count=True, help="Details of every stage (debug lines).")
+def cli(quiet, verbose):
     """modelgen: brake-squeal stability under uncertain friction.
 
     Derives the Method-of-Augmented-Dimensioning system of a brake model and a friction
     law symbolically, generates fast evaluators, fits friction laws to measurements and
     returns the probability of stability as a fuzzy number.
     """
+    from .runtime import logs
+
+    logs.configure(-1 if quiet else (1 if verbose else 0))   # a command's own --quiet / -v apply after
 
 
 class Terminated(BaseException):

@@ -25,9 +25,11 @@ def test_user_mistakes_exit_2(args, message, tmp_path, capsys):
 def test_progress_lines_without_tty():
     import io
 
+    from modelgen.runtime import logs
     from modelgen.runtime.progress import Stages
 
     stream = io.StringIO()
+    logs.configure(stream=stream)
     stages = Stages(stream=stream)
     with stages.stage("identification", total=3) as advance:
         for _ in range(3):
@@ -40,6 +42,7 @@ def test_progress_lines_without_tty():
     with quiet.stage("x", total=2):
         pass
     assert quiet.stream.getvalue() == ""
+    logs.configure()
 
 
 def test_progress_bar_on_a_terminal():
@@ -51,7 +54,10 @@ def test_progress_bar_on_a_terminal():
         def isatty(self):
             return True
 
+    from modelgen.runtime import logs
+
     stream = Tty()
+    logs.configure(stream=stream)
     stages = Stages(stream=stream)
     with stages.stage("identification", total=4) as advance:
         for _ in range(4):
@@ -60,3 +66,4 @@ def test_progress_bar_on_a_terminal():
     assert "identification:   0%" in text and "0/4" in text    # the tqdm bar
     assert "identification: 4 tasks" not in text               # no plain line on a terminal
     assert text.rstrip().splitlines()[-1].startswith("modelgen: identification: done in ")
+    logs.configure()

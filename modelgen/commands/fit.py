@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+
 import click
 
 from . import options as opt
@@ -48,7 +50,8 @@ TVR_WEIGHT = opt.TVR_WEIGHT
                    "held at (e.g. rate-and-state v_0=1e-5 for a record sliding at um/s) or the start of a "
                    "fitted one (D_c=1e-5).")
 @reader_options
-@click.option("--quiet", is_flag=True, help="No progress bar (shown only on a terminal).")
+@opt.quiet_option
+@opt.verbose_option
 def command(data, profile, model, out, columns, jobs, refine, strategy, discover, discover_degree, discover_pool,
             discover_consistency, alpha_mu, alpha_T, set_values, contact, max_gap, force_offset, quiet):
     """Fit the friction law of MODEL to each application; write OUT/parameters.csv.
@@ -114,7 +117,7 @@ def _fit(source, column_map, reading, model_obj, jobs, options, discover, discov
          values=None, quiet=False):
     """Fit (and discover) over the procedure (``source``: an opened procedure, a path or None for
     the default); the CSV files are written into ``folder``; ``values`` ({parameter: value},
-    ``--set``) replace the law's defaults. A progress bar on a terminal unless ``quiet``."""
+    ``--set``) replace the law's defaults. Progress (a bar on a terminal, log lines otherwise) unless ``quiet``."""
     from ..data import default_procedure, open_procedure
     from ..identify.base import with_values
     from ..identify.fit import FitOptions, fit_procedure, parameter_rows, prepare
@@ -128,10 +131,9 @@ def _fit(source, column_map, reading, model_obj, jobs, options, discover, discov
     from ..runtime.executor import Executor, ProcessExecutor
     from ..runtime.progress import Stages
 
-    import sys
-
-    # a bar on a terminal; without one the command's output stays its result line (scripts parse it)
-    stages = Stages(quiet=quiet or not sys.stderr.isatty())
+    # a bar on a terminal; without one, progress lines for the steps that last (the start and
+    # end lines at DEBUG: a short fit's output stays its result line, which scripts parse)
+    stages = Stages(quiet=quiet, announce=logging.DEBUG)
     found = None
     with (Executor() if workers == 1 else ProcessExecutor(workers)) as executor:
         tasks = -(-len(procedure) // FIT_CHUNK)
@@ -139,9 +141,9 @@ def _fit(source, column_map, reading, model_obj, jobs, options, discover, discov
             fits = fit_procedure(procedure, prepared, executor=executor, options=FitOptions(**options),
                                  chunk_size=FIT_CHUNK, progress=advance)
         if discover:
-            with stages.stage("discovery"):
+            with stages.stage("discovery", total=len(procedure), unit="application") as advance:
                 found = _discover(procedure, law, discover_degree, settings, options,
-                                  None if workers == 1 else executor)
+                                  None if workers == 1 else executor, advance)
     _write_csv(folder / "parameters.csv", parameter_rows(fits), ["application", "law", "status", "strategy", "reason"])
     if found is not None:
         from ..identify.discovery import discovery_rows, structure_rows
@@ -152,14 +154,15 @@ def _fit(source, column_map, reading, model_obj, jobs, options, discover, discov
     return counts, found, fits, procedure, law
 
 
-def _discover(procedure, law, degree, settings, fit_options, executor):
+def _discover(procedure, law, degree, settings, fit_options, executor, progress=None):
     """Discovery with the fit's TVR weights where given (else the coefficient at the
     discovery default, DISCOVERY_ALPHA_MU)."""
     from ..identify.discovery import DISCOVERY_ALPHA_MU, discover_procedure
 
     options = {"alpha_mu": DISCOVERY_ALPHA_MU}
     options.update({k: v for k, v in fit_options.items() if k in ("alpha_mu", "alpha_T")})
-    return discover_procedure(procedure, law, degree=degree, options=options, settings=settings, executor=executor)
+    return discover_procedure(procedure, law, degree=degree, options=options, settings=settings, executor=executor,
+                              progress=progress)
 
 
 def _report_discovery(found, out_dir) -> None:

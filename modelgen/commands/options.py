@@ -205,3 +205,22 @@ def writable_folder(path: str | os.PathLike, option: str = "--out") -> Path:
     except OSError as exc:
         raise UserError(f"{option}: cannot write into {text!r} ({exc.strerror})") from None
     return folder
+
+
+def _set_verbosity(ctx, param, value):
+    """``--quiet`` (warnings only) or ``-v`` (details) from where the option is given on."""
+    from ..runtime import logs
+
+    if param.name == "quiet" and value:
+        logs.configure(-1)
+    elif param.name == "verbose" and value:
+        logs.configure(1)
+    return value
+
+
+#: ``--quiet``: no progress output (warnings and errors only); exposed to the command
+quiet_option = click.option("--quiet", is_flag=True, callback=_set_verbosity,
+                            help="No progress output (warnings and errors only).")
+#: ``-v`` / ``--verbose``: details of every stage (DEBUG log lines)
+verbose_option = click.option("-v", "--verbose", count=True, expose_value=False, callback=_set_verbosity,
+                              help="Details of every stage (debug lines).")

@@ -74,7 +74,8 @@ from .reading import data_source, read_options, reader_options
               help="Matrix models: held-back full solves that measure the reduced model's error.")
 @click.option("--fe-map", type=opt.FE_MAP, default=25, show_default=True,
               help="Matrix models: points per axis of the stability map (0: no map).")
-@click.option("--quiet", is_flag=True, help="No progress output.")
+@opt.quiet_option
+@opt.verbose_option
 def command(data, profile, columns, models, out_dir, seed, workers, scheduler, scheduler_timeout, mc, alphas, n_boot,
             bootstrap_method, block_length, operating_point, extremes_check, identification_draws, sweeps,
             brake_frequency, backend, refine, fit_strategy, contact, max_gap, force_offset, assignments, ranges,

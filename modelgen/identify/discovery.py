@@ -432,13 +432,14 @@ class _Collector:
 
 
 def discover_procedure(procedure, law, degree: int = 3, options=None, settings=None, executor=None,
-                       chunk_size: int = 16) -> ProcedureDiscovery:
+                       chunk_size: int = 16, progress=None) -> ProcedureDiscovery:
     """Discovery for every application of a procedure (or a list), pooled (module doc).
 
     ``options``: :class:`~.base.FitOptions` for the smoothing (default: TVR weight
     :data:`DISCOVERY_ALPHA_MU` for the coefficient); ``settings``: :class:`DiscoveryOptions`
     (``degree`` overrides its degree); ``executor``: anything with ``map(fn, items)``
-    (chunks of ``chunk_size`` applications; the scans are pooled here as they arrive).
+    (chunks of ``chunk_size`` applications; the scans are pooled here as they arrive);
+    ``progress(k)`` is called as ``k`` more applications are scanned.
     """
     base = {} if settings is None else {f.name: getattr(DiscoveryOptions.coerce(settings), f.name)
                                         for f in fields(DiscoveryOptions)}
@@ -450,14 +451,18 @@ def discover_procedure(procedure, law, degree: int = 3, options=None, settings=N
     if executor is None:
         for app in apps:
             collect.absorb(_chunk((setup, [app], opts, settings)))
+            if progress:
+                progress(1)
     else:
         from ..runtime.executor import chunks
 
         tasks = [(setup, part, opts, settings) for part in chunks(apps, chunk_size)]
         step = max(1, 4 * int(getattr(executor, "workers", 1) or 1))
         for i in range(0, len(tasks), step):              # rounds bound the scans held at once
-            for part in executor.map(_chunk, tasks[i:i + step]):
+            for task, part in zip(tasks[i:i + step], executor.map(_chunk, tasks[i:i + step])):
                 collect.absorb(part)
+                if progress:
+                    progress(len(task[1]))
     structure, notes = collect.structures(setup.complexity)
     names = {s: setup.library.term_names(j) for j, s in enumerate(setup.states)}
     result = ProcedureDiscovery(collect.found, structure, names, setup.expected, settings, notes)
