@@ -12,7 +12,7 @@ Public API (see ``docs/`` and the design contracts)::
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
+from .runtime.version import __version__
 
 _LAZY = {
     "load_model": ("modelgen.model", "load_model"),

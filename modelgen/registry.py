@@ -40,6 +40,7 @@ def model(name_or_path):
         _forget(_MODELS[key])                        # a file it was read from changed on disk: read it again
     if key not in _MODELS:
         loaded = load_model(name_or_path)
+        loaded.loader = model                        # a worker process gets it again through its own registry
         _MODELS[key] = loaded
         _STAMPS[key] = source_stamp(loaded)
         other = _MODELS.setdefault(loaded.name, loaded)

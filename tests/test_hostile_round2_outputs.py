@@ -17,7 +17,7 @@ import pytest
 from modelgen.runtime.atomic import StagedFolder
 from modelgen.cli import main
 from modelgen.errors import UserError
-from modelgen.provenance import MARKER, is_modelgen_figure, marker_text
+from modelgen.runtime.provenance import MARKER, is_modelgen_figure, marker_text
 
 
 def one_line(capsys, argv, status=2) -> str:

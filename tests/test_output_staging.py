@@ -16,7 +16,7 @@ import pytest
 
 from modelgen.runtime.atomic import StagedFolder, recover_stale
 from modelgen.errors import UserError
-from modelgen.provenance import MARKER, marker_text
+from modelgen.runtime.provenance import MARKER, marker_text
 
 PREVIOUS = {"summary.json": '{"previous": true}\n', "applications.csv": "model,application\n",
             "cdf_old_model.png": "png of a model no longer studied"}

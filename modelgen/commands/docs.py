@@ -32,7 +32,7 @@ def command(models, out, check):
     loaded = [load_model(name) for name in (models or shipped_models())]
     out_dir = Path(out) if out else default_out_dir()
     if not check:
-        from ..provenance import check_generated_targets
+        from ..runtime.provenance import check_generated_targets
 
         opt.writable_folder(out_dir)  # before any derivation
         check_generated_targets(docs_targets(loaded, out_dir), "--out")

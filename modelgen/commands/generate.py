@@ -64,7 +64,7 @@ def _check_targets(loaded, folder, out, docs_out) -> None:
     from . import options as opt
     from ..codegen.render import output_names
     from .docs import docs_targets
-    from ..provenance import check_generated_targets
+    from ..runtime.provenance import check_generated_targets
 
     for folder_option, value in (("--out", out), ("--docs-out", docs_out)):
         if value:

@@ -38,8 +38,8 @@ def check_plot_target(out, inputs=()) -> None:
     folder, a path under a file, a folder without write permission, a special file system
     (a real probe, a temporary file created and removed beside the target, decides); one of
     ``inputs`` (the measurement file); an existing file that is not a figure modelgen wrote
-    (:func:`modelgen.provenance.is_modelgen_figure`: never overwrite a user's file)."""
-    from ..provenance import is_modelgen_figure
+    (:func:`modelgen.runtime.provenance.is_modelgen_figure`: never overwrite a user's file)."""
+    from ..runtime.provenance import is_modelgen_figure
 
     out = Path(out)
     try:
@@ -76,7 +76,7 @@ def plot_procedure(procedure, out, bins: int = 4000) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..provenance import figure_metadata
+    from ..runtime.provenance import figure_metadata
 
     out = Path(out)
     total = sum(a.n_samples for a in procedure.index)

@@ -10,11 +10,10 @@
 | ``system`` | operating point, affine assembly and the bordered MAD augmentation |
 | ``cea`` | complex eigenvalue analysis in a region: shift-invert Arnoldi, coverage, filters |
 | ``coverage`` | exact disc-cover test of a rectangle |
-| ``evaluator`` | ``model.evaluator("sparse")``: the evaluator API over full solves |
+| ``evaluator`` | ``model.evaluator("sparse")``: the evaluator API over full solves (and its picklable task) |
 | ``reduce`` | POD reduction from eigenvector snapshots; the batched dense reduced evaluator |
 | ``stability`` | stability maps over parameter grids, their figure, the study's max-Re step |
 | ``example`` | a small FE-like brake (pad on an elastic disc strip) written as model files |
-| ``tasks`` | picklable tasks for :mod:`modelgen.runtime.executor` |
 
 See ``docs/fe.md``.
 """

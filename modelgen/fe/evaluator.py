@@ -96,9 +96,7 @@ class SparseEvaluator(MatrixEvaluator):
     def solve_sets(self, P: np.ndarray, region, vectors: bool = False, executor=None) -> list[CEAResult]:
         """:meth:`solve` for parameter columns ``P`` (n_params, N) already broadcast."""
         if executor is not None and P.shape[1] > 1:
-            from .tasks import solve_chunk
-
-            tasks = [(str(self.model.path), P[:, i:i + 1], region, self.options, vectors)
+            tasks = [(self.model.loader, str(self.model.path), P[:, i:i + 1], region, self.options, vectors)
                      for i in range(P.shape[1])]
             return [result for chunk in executor.map(solve_chunk, tasks) for result in chunk]
         return self._solve(P, region, vectors)
@@ -141,3 +139,12 @@ def max_real_of(eigenvalues: list[np.ndarray]) -> np.ndarray:
     """Max real part per set: -inf for an empty array, NaN for an invalid set."""
     return np.array([np.nan if lam.size and np.isnan(lam.real).any() else
                      (float(lam.real.max()) if lam.size else -np.inf) for lam in eigenvalues])
+
+
+def solve_chunk(task):
+    """An executor task: ``(loader, model path, P (n_params, m), region, CEAOptions, vectors)``
+    -> list of m CEAResult. ``loader(path)`` gives the matrix model in the worker process (the
+    model's own :attr:`~modelgen.fe.model.FEModel.loader`: whoever loaded it says how, e.g.
+    once per process); the task carries the path and its own parameter columns only."""
+    loader, path, P, region, options, vectors = task
+    return SparseEvaluator(loader(path), options)._solve(P, region, vectors)

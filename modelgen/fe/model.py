@@ -30,6 +30,9 @@ class FEModel:
         self.parameters = {name: p.default for name, p in spec.parameters.items()}
         self.system = MatrixSystem(spec)
         self.region = spec.mechanics.region
+        #: ``loader(path)`` -> this model again, in a worker process (picklable by reference):
+        #: reads the files; the registry replaces it by its own, which reads them once per process
+        self.loader = load_fe_model
 
     def __repr__(self) -> str:
         return f"FEModel({self.name!r}, {self.path}, n={self.system.n})"

@@ -440,3 +440,18 @@ class Estimator:
                               dict(self.diagnostics_), dict(self.bands_), dict(self.coefficient_stats_),
                               self.trace_, self.strategy_, self.covariance_, self._refitter,
                               getattr(self, "likelihood_", None))
+
+
+def flag_bounds(est: Estimator) -> None:
+    """Diagnostics ``at_bound``: the parameters whose estimate sits on a ``[fit] bounds`` end
+    (the fit is the constrained optimum there; the data alone would go further)."""
+    notes = []
+    for p, (lo, hi) in est.law.bounds.items():
+        v = est.params_.get(p, np.nan)
+        if p in est.law.fixed or not np.isfinite(v):
+            continue
+        for end, label in ((lo, "lower"), (hi, "upper")):
+            if abs(v - end) <= 1e-9 * max(1.0, abs(end)):
+                notes.append(f"{p}={end:g} ({label} bound)")
+    if notes:
+        est.diagnostics_["at_bound"] = "; ".join(notes)

@@ -36,9 +36,10 @@ import numpy as np
 from ..data.validate import READER_COLUMNS
 from ..errors import UserError
 from . import adequacy, admissible
-from .base import ApplicationFit, Estimator, FitOptions, PreparedLaw, Signals, failed, prepare
+from .base import ApplicationFit, Estimator, FitOptions, PreparedLaw, Signals, failed, flag_bounds, prepare
 from .equation_error import BatchRefit, EquationError
 from .least_squares import AlgebraicLeastSquares, OutputError
+from .shared import fit_shared
 
 __all__ = ["FitOptions", "PreparedLaw", "ApplicationFit", "BatchRefit", "Estimator", "prepare", "choose_strategy",
            "estimate",
@@ -116,7 +117,7 @@ def estimate(app, law, options=None, signals: Signals | None = None) -> Estimato
     if strategy == "equation-error" and usable and _outside_bounds(prepared, est.params_):
         est = _bounded(app, prepared, opts, signals, est)
     _require_finite(est)
-    _flag_bounds(est)
+    flag_bounds(est)
     if est.status_ == "ok" and admissible.declared(prepared.law):
         est = _require_admissible(est, app, prepared, opts, signals)
     if est.status_ in ("ok", "inadmissible") and est.trace_ is not None:
@@ -193,21 +194,6 @@ def _bounded(app, law, options, signals, base: Estimator) -> Estimator:
     if est.status_ != "ok":
         est.reason_ = f"{note}; the bounded output-error refit: {est.reason_}"
     return est
-
-
-def _flag_bounds(est: Estimator) -> None:
-    """Diagnostics ``at_bound``: the parameters whose estimate sits on a ``[fit] bounds`` end
-    (the fit is the constrained optimum there; the data alone would go further)."""
-    notes = []
-    for p, (lo, hi) in est.law.bounds.items():
-        v = est.params_.get(p, np.nan)
-        if p in est.law.fixed or not np.isfinite(v):
-            continue
-        for end, label in ((lo, "lower"), (hi, "upper")):
-            if abs(v - end) <= 1e-9 * max(1.0, abs(end)):
-                notes.append(f"{p}={end:g} ({label} bound)")
-    if notes:
-        est.diagnostics_["at_bound"] = "; ".join(notes)
 
 
 def _equation_error_possible(law: PreparedLaw) -> bool:
@@ -343,12 +329,11 @@ def fit_procedure(procedure, law, executor=None, options=None, chunk_size: int =
 
 
 def _with_shared(apps, laws: dict, rows: list[dict], options: FitOptions) -> list[dict]:
-    from .shared import fit_shared
-
     apps = list(apps)
     for name, law in laws.items():
         if law.shared:
-            fits = fit_shared(apps, law, [row[name] for row in rows], options)
+            strategy = STRATEGIES[choose_strategy(law, options)]
+            fits = fit_shared(apps, law, [row[name] for row in rows], options, strategy)
             for row, fit in zip(rows, fits):
                 row[name] = fit
     return rows

@@ -22,21 +22,19 @@ import numpy as np
 
 from . import gauss_newton
 from .covariance import long_run, scores
-from .base import Signals
+from .base import Signals, flag_bounds
 
 
-def _rebuild(app, law, options):
-    from .fit import STRATEGIES, choose_strategy
+def fit_shared(apps, law, fits, options, strategy, max_iter: int = 20) -> list:
+    """Joint fit of ``law.shared`` over ``apps`` given the per-application ``fits``; returns new fits.
 
-    return STRATEGIES[choose_strategy(law, options)](law, options).fit(app, Signals(app))
-
-
-def fit_shared(apps, law, fits, options, max_iter: int = 20) -> list:
-    """Joint fit of ``law.shared`` over ``apps`` given the per-application ``fits``; returns new fits."""
+    ``strategy``: the estimator class of the per-application pass (the driver's choice,
+    :func:`modelgen.identify.fit.choose_strategy`); each usable application is refitted by it.
+    """
     usable = [i for i, f in enumerate(fits) if f.status == "ok" and getattr(apps[i], "status", "ok") == "ok"]
     if not usable:
         return fits
-    ests = {i: _rebuild(apps[i], law, options) for i in usable}
+    ests = {i: strategy(law, options).fit(apps[i], Signals(apps[i])) for i in usable}
     if law.coefficient in law.shared and not law.inputs and not law.states:
         return _shared_constant(fits, {i: e for i, e in ests.items() if e.status_ == "ok"}, law)
     ests = {i: e for i, e in ests.items() if e.status_ == "ok" and hasattr(e, "transform_")}
@@ -160,7 +158,6 @@ def _shared_constant(fits, ests, law) -> list:
     over every observed sample of the usable applications (their means weighted by their
     sample counts), clipped into the bounds; its standard error is the spread of the
     application means over the root of their number (applications as replicates)."""
-    from .fit import _flag_bounds
     from .least_squares import ConstantRefit, constant_estimate
 
     if not ests:
@@ -182,6 +179,6 @@ def _shared_constant(fits, ests, law) -> list:
         est._refitter = ConstantRefit(index, len(law.params), value, value, value, band, fixed=True)
         est.diagnostics_["shared"] = name
         est.diagnostics_[f"se_shared_{name}"] = se
-        _flag_bounds(est)
+        flag_bounds(est)
         out[i] = est.result()
     return out

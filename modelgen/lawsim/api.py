@@ -21,10 +21,10 @@ STEADY = "steady"
 
 
 def _law_path(law) -> Path:
-    from ..models import __file__ as models_init
+    from ..paths import models_dir
 
     path = Path(law)
-    shipped = Path(models_init).parent
+    shipped = models_dir()
     if not path.exists() and path.parent == Path(".") and (shipped / path.name).is_file():
         return shipped / path.name     # a shipped law by its bare file name
     if not path.exists():

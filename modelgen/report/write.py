@@ -2,7 +2,7 @@
 report.html. Every file is written atomically (temporary file + ``os.replace``); the
 ``run`` command writes them into a staging folder that replaces the output folder as a
 whole (:class:`modelgen.runtime.atomic.StagedFolder`, which also writes the folder's provenance
-marker, :mod:`modelgen.provenance`)."""
+marker, :mod:`modelgen.runtime.provenance`)."""
 
 from __future__ import annotations
 

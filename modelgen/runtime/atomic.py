@@ -27,6 +27,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from ..errors import UserError
+from .provenance import MARKER, check_inputs_outside, check_replaceable, marker_text
 
 
 def _umask() -> int:
@@ -109,7 +110,7 @@ class StagedFolder:
     An interrupted run leaves the folder either as it was or complete. Everything that
     could stop the replacement is checked when the object is made, before any work: the
     target is not ``/``, is a folder if it exists, is empty or an unchanged earlier output
-    of the same ``command`` (its provenance marker, :mod:`modelgen.provenance`), holds none
+    of the same ``command`` (its provenance marker, :mod:`modelgen.runtime.provenance`), holds none
     of ``inputs`` ((option, path) pairs), and its parent takes a new folder (the staging folder
     is created there). :meth:`commit` writes the marker, listing every file staged.
     Staging folders of runs that died (same host, process gone) are removed first; if a
@@ -131,8 +132,6 @@ class StagedFolder:
         self._check_parent(text)
         recover_stale(self.target)
         self._check_target(text)
-        from ..provenance import check_inputs_outside
-
         check_inputs_outside(self.target, inputs, option, text)
         tag = f".{self.target.name}.staging-{_host()}-{os.getpid()}-"
         try:
@@ -151,8 +150,6 @@ class StagedFolder:
             raise UserError(f"{self.option}: {str(self.parent)!r} is not a folder")
 
     def _check_target(self, text: str) -> None:
-        from ..provenance import check_replaceable
-
         target = self.target
         if not target.exists() and not target.is_symlink():
             return
@@ -170,9 +167,7 @@ class StagedFolder:
     def commit(self) -> Path:
         """Write the provenance marker, then put the staged folder in place of the target (one
         rename or an atomic exchange)."""
-        from ..provenance import check_replaceable, write_marker
-
-        write_marker(self.path, self.command)
+        write_text(self.path / MARKER, marker_text(self.path, self.command))
         if self.target.is_dir() and not self.target.is_symlink():
             try:  # a file saved into the folder while the command ran is not lost either
                 check_replaceable(self.target, self.command, self.option, self.text)

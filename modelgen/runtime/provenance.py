@@ -23,7 +23,8 @@ import os
 import struct
 from pathlib import Path
 
-from .errors import UserError
+from ..errors import UserError
+from .version import __version__
 
 #: the marker file of an output folder
 MARKER = ".modelgen-output.json"
@@ -58,8 +59,6 @@ def _entries(folder: Path) -> list[str]:
 def marker_text(folder: Path, command: str) -> str:
     """The marker of ``folder`` as written by ``command``: every regular file below it with
     its SHA-256 (the marker itself excluded)."""
-    from . import __version__
-
     files = {}
     for rel in _entries(folder):
         path = folder / rel
@@ -67,13 +66,6 @@ def marker_text(folder: Path, command: str) -> str:
             files[rel] = sha256_file(path)
     record = {"written_by": "modelgen", "version": __version__, "command": command, "files": files}
     return json.dumps(record, indent=1, sort_keys=True) + "\n"
-
-
-def write_marker(folder: Path, command: str) -> Path:
-    """Write :data:`MARKER` into ``folder`` (a staging folder, just before it is committed)."""
-    from .runtime.atomic import write_text
-
-    return write_text(folder / MARKER, marker_text(Path(folder), command))
 
 
 def _read_marker(path: Path) -> dict | None:
