@@ -22,7 +22,15 @@ from .runtime.atomic import write_bytes
 from .errors import UserError
 from .symbolic.spec import ModelSpec, Parameter, read_model
 
-BACKENDS = ("auto", "numpy", "c", "reference")
+
+def backends() -> tuple[str, ...]:
+    """Evaluator backends: ``auto``, the generated ones (code-generation backends with an
+    evaluator, :func:`modelgen.codegen.backend.evaluator_backends`) and ``reference``."""
+    from .codegen.backend import evaluator_backends
+
+    return ("auto", *evaluator_backends(), "reference")
+
+
 _MEMORY: dict[str, object] = {}
 
 
@@ -60,8 +68,8 @@ class Model:
         the generated evaluators (``modelgen.codegen.evaluators``); while those are not
         installed, the reference evaluator serves.
         """
-        if backend not in BACKENDS:
-            raise UserError(f"unknown backend {backend!r} (choose from {', '.join(BACKENDS)})", source="evaluator")
+        if backend not in backends():
+            raise UserError(f"unknown backend {backend!r} (choose from {', '.join(backends())})", source="evaluator")
         if backend != "reference":
             try:
                 from .codegen.evaluators import make_evaluator

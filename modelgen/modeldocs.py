@@ -44,13 +44,9 @@ def docs_hash(model) -> str:
 
 def render_docs(model) -> str:
     """The Markdown page of one :class:`modelgen.model.Model` (str)."""
-    import jinja2
+    from .codegen.render import environment
 
-    from . import paths
-
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(paths.templates_dir())),
-                             undefined=jinja2.StrictUndefined, keep_trailing_newline=True,
-                             trim_blocks=False, lstrip_blocks=False, autoescape=False)
+    env = environment()   # the one environment of generated text ("docs/..." templates)
     env.filters["cell"] = cell
     env.filters["sentence"] = lambda text: text[:1].upper() + text[1:]
     text = env.get_template(TEMPLATE).render(**_context(model), template=TEMPLATE, digest=docs_hash(model))

@@ -29,18 +29,21 @@ def test_generate_then_check_is_clean(tmp_path, capsys):
 
 
 def test_check_fails_after_template_edit(tmp_path, monkeypatch, capsys):
+    from modelgen.codegen import backend
+
     out = tmp_path / "generated"
     assert main(["generate", "--out", str(out)]) == 0
-    templates = tmp_path / "templates"
-    shutil.copytree(paths.templates_dir(), templates, ignore=shutil.ignore_patterns("__pycache__"))
-    monkeypatch.setattr(paths, "templates_dir", lambda: templates)
+    backends = tmp_path / "backends"
+    shutil.copytree(backend.SHIPPED, backends, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(backend, "SHIPPED", backends)
     assert main(["generate", "--check", "--out", str(out)]) == 0
     capsys.readouterr()
-    c_template = templates / "c" / "model.c.j2"
+    c_template = backends / "c" / "templates" / "model.c.j2"
     c_template.write_text(c_template.read_text() + "/* edited */\n")
     assert main(["generate", "--check", "--out", str(out)]) == 1
     err = capsys.readouterr().err
-    assert "stale" in err and "hoffmann_ostermeyer.c" in err and "hoffmann_coulomb_numpy.py" in err
+    assert "stale" in err and "hoffmann_ostermeyer.c" in err and "hoffmann_coulomb.h" in err
+    assert "_numpy.py" not in err      # each backend's files carry their own backend's inputs hash
     assert main(["generate", "--out", str(out)]) == 0
     assert main(["generate", "--check", "--out", str(out)]) == 0
     assert (out / "hoffmann_coulomb" / "hoffmann_coulomb.c").read_text().endswith("/* edited */\n")
@@ -112,7 +115,7 @@ def test_newton_equilibrium_matches_closed_form(tmp_path, backend):
     sym = dataclasses.replace(model.symbolic, equilibrium=None)
     ir = build_ir(sym)
     assert ir.newton and "eq_residual" in ir.functions
-    render.write_files(render.render(ir, render.input_hash(model.spec.files)), tmp_path)
+    render.write_files(render.render(ir, render.digests(model.spec.files)), tmp_path)
     if backend == "c":
         newton = CEvaluator(model, tmp_path, CLibrary(tmp_path, model.name))
     else:

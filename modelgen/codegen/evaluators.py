@@ -23,7 +23,6 @@ coordinates, ``n_finite`` finite eigenvalues, ``n_states`` first-order states.
 
 from __future__ import annotations
 
-import ctypes
 import importlib.util
 import sys
 import warnings
@@ -35,9 +34,11 @@ from .. import paths, staleness
 from ..errors import BuildError, UserError
 from ..evaluator import Evaluator, sort_descending
 from . import numeric, render
+from .backend import get as get_backend
 
 #: NumPy backend works on chunks of this many sets (bounds temporaries for 10^6 sets)
 CHUNK = 1 << 16
+#: the backends this module evaluates through (each a code-generation backend with ``evaluator=True``)
 BACKENDS = ("auto", "c", "numpy")
 _warned: set[str] = set()
 
@@ -79,8 +80,8 @@ def generated_location(model) -> Path:
     target = cache_folder(model)
     stale = render.stale_files(model.name, model.spec.files, target)
     if stale:
-        digest = render.input_hash(model.spec.files)
-        corrupt = [path for path in stale if path.exists() and render.header_hash(path) == digest]
+        current = set(render.digests(model.spec.files).values())
+        corrupt = [path for path in stale if path.exists() and render.header_hash(path) in current]
         if corrupt:
             _warn_corrupt(corrupt[0], "its text does not match its content hash")
         _regenerate(model, target)
@@ -136,17 +137,6 @@ def load_generated(model) -> tuple[Path, object]:
         raise BuildError(f"freshly generated code cannot be loaded: {exc}") from None
 
 
-_P = ctypes.c_void_p
-_L = ctypes.c_long
-_SIGNATURES = {
-    "validity": [_P, _P, _L], "equilibrium": [_P, _P, _L], "matrices": [_P, _P, _L],
-    "state_matrix": [_P, _P, _L], "char_poly": [_P, _P, _L], "eigenvalues": [_P, _P, _P, _L],
-    "max_real": [_P, _P, _L], "is_stable": [_P, _P, _L], "rhs": [_P, _P, _P, _L],
-    "jacobian": [_P, _P, _P, _L], "law_simulate": [_P, _P, _P, _L, ctypes.c_double, _P, _L],
-    "set_threads": [ctypes.c_int],
-}
-
-
 class CLibrary:
     """The compiled model library with its entry points declared (raw-pointer ctypes calls)."""
 
@@ -157,10 +147,11 @@ class CLibrary:
         csrc = paths.csrc_dir()
         # only the kernel's folder is an include path: a model named like a system header
         # (math.h) cannot shadow it; the generated header is found beside its source
-        symbols = {f"{prefix}_{key}": argtypes for key, argtypes in _SIGNATURES.items()}
+        interface = get_backend("c").interface     # the description the header is rendered from
+        symbols = {f"{prefix}_{f.name}": f.argtypes() for f in interface}
         self.path, self.lib, functions = build.load_checked(
             render.c_identifier(name), [folder / f"{name}.c", csrc / "mg_eig.c"], [csrc], symbols)
-        self.fn = {key: functions[f"{prefix}_{key}"] for key in _SIGNATURES}
+        self.fn = {f.name: functions[f"{prefix}_{f.name}"] for f in interface}
 
 
 def _ptr(array: np.ndarray) -> int:

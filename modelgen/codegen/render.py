@@ -1,49 +1,59 @@
 """Render a model's IR through every backend's jinja2 templates; judge staleness.
 
 Every emitted file starts with a do-not-edit header naming its template and the hash of
-its inputs (:mod:`modelgen.staleness`): the model files, the backend templates and the
-generator's own source (IR, backends, renderer and the symbolic core). A file is *stale*
-when its recorded hash differs from the current inputs; checking needs no symbolic work,
-only file reads.
+its inputs (:mod:`modelgen.staleness`): the model files, its backend's folder (config,
+printer, templates) and the generator's shared source (IR, renderer, backend discovery
+and the symbolic core). Each backend's files carry their own backend's hash, so adding a
+backend leaves the others' output current. A file is *stale* when its recorded hash
+differs from the current inputs; checking needs no symbolic work, only file reads.
 """
 
 from __future__ import annotations
 
 import json
 import re
+from collections.abc import Mapping
 from pathlib import Path
 
 import jinja2
 
 from .. import paths, staleness
 from ..runtime.atomic import write_text
-from .backends import all_backends, statements
+from .backend import Backend, discover, evaluator_backends, statements
 
 _PACKAGE = Path(__file__).resolve().parent.parent
 #: generator source files (relative to the package) that are inputs of every emitted file
-_GENERATOR_SOURCES = ("codegen/ir.py", "codegen/render.py", "codegen/backends",
+_GENERATOR_SOURCES = ("codegen/ir.py", "codegen/render.py", "codegen/backend.py",
                       "symbolic/derive.py", "symbolic/expressions.py", "symbolic/spec.py")
 
 
-def _sources(rel: str) -> list[Path]:
-    path = _PACKAGE / rel
-    if path.is_dir():
-        return sorted(p for p in path.rglob("*.py") if "__pycache__" not in p.parts)
-    return [path] if path.is_file() else []
+def _backends(backends=None) -> list[Backend]:
+    return list(discover().values()) if backends is None else list(backends)
 
 
-def input_hash(spec_files) -> str:
-    """sha256 (hex) over model files, templates and generator source, in a fixed order."""
+def input_hash(spec_files, backend: Backend | None = None) -> str:
+    """sha256 (hex) over the inputs of ``backend``'s files, in a fixed order: model files,
+    the backend's templates and its other files, the generator's shared source. Without
+    ``backend``: one hash over those of every backend with an evaluator (the cache key)."""
+    if backend is None:
+        joined = "".join(input_hash(spec_files, b) for b in _backends() if b.name in evaluator_backends())
+        return staleness.inputs_hash((), extra=joined.encode())
     parts = [("model:" + Path(path).name, Path(path)) for path in spec_files]
-    root = paths.templates_dir()
-    folders = sorted({template.split("/")[0] for backend in all_backends().values() for template in backend.templates})
-    for folder in folders:
-        for path in sorted((root / folder).rglob("*")):
-            if path.is_file() and "__pycache__" not in path.parts:
-                parts.append(("template:" + path.relative_to(root).as_posix(), path))
+    templates = backend.folder / "templates"
+    own = backend.sources()
+    parts += [(f"template:{backend.name}/{p.relative_to(templates).as_posix()}", p)
+              for p in own if templates in p.parents]
+    parts += [(f"backend:{backend.name}/{p.relative_to(backend.folder).as_posix()}", p)
+              for p in own if templates not in p.parents]
     for rel in _GENERATOR_SOURCES:
-        parts += [("generator:" + p.relative_to(_PACKAGE).as_posix(), p) for p in _sources(rel)]
+        path = _PACKAGE / rel
+        parts.append(("generator:" + rel, path))
     return staleness.inputs_hash(parts)
+
+
+def digests(spec_files, backends=None) -> dict[str, str]:
+    """backend name -> :func:`input_hash` of its files."""
+    return {b.name: input_hash(spec_files, b) for b in _backends(backends)}
 
 
 def header_hash(path: Path) -> str | None:
@@ -67,16 +77,19 @@ def c_prefix(name: str) -> str:
     return C_PREFIX + c_identifier(name)
 
 
-def output_names(name: str) -> dict[str, str]:
-    """template -> file name for model ``name``, over every backend."""
-    return {template: pattern.format(name=name)
-            for backend in all_backends().values() for template, pattern in backend.templates.items()}
+def output_names(name: str, backends=None) -> dict[str, str]:
+    """``<backend>/<template>`` -> file name for model ``name``, over every backend."""
+    return {key: file for b in _backends(backends) for key, file in b.outputs(name).items()}
 
 
-def environment() -> jinja2.Environment:
-    """The one jinja2 environment of code generation (StrictUndefined, no autoescape)."""
+def environment(backends=None) -> jinja2.Environment:
+    """The one jinja2 environment of code generation and the docs pages (StrictUndefined, no
+    autoescape): template ``<backend>/<file>`` is ``<file>`` in that backend's ``templates/``
+    folder, ``docs/<file>`` a docs-page template (``templates/docs/``)."""
+    loaders = {b.name: jinja2.FileSystemLoader(str(b.folder / "templates")) for b in _backends(backends)}
+    loaders["docs"] = jinja2.FileSystemLoader(str(paths.templates_dir() / "docs"))
     env = jinja2.Environment(
-        loader=jinja2.FileSystemLoader(str(paths.templates_dir())),
+        loader=jinja2.PrefixLoader(loaders),
         undefined=jinja2.StrictUndefined,
         keep_trailing_newline=True,
         autoescape=False,
@@ -86,22 +99,27 @@ def environment() -> jinja2.Environment:
     return env
 
 
-def render(ir, digest: str) -> dict[str, str]:
-    """Render every template of every backend for ``ir``: file name -> text (content-sealed).
+def render(ir, digest: str | Mapping[str, str], backends=None) -> dict[str, str]:
+    """Render every template of every backend (or of ``backends``) for ``ir``: file name ->
+    text (content-sealed). ``digest``: the inputs hash written into the headers, one for all
+    or backend name -> hash (:func:`digests`).
 
     A function a backend's printer does not know raises sympy's
     ``PrintMethodNotImplementedError`` (a ``NotImplementedError``).
     """
-    env = environment()
+    chosen = _backends(backends)
+    env = environment(chosen)
     ident, prefix = c_identifier(ir.name), c_prefix(ir.name)
     texts = {}
-    for backend in all_backends().values():
+    for backend in chosen:
+        own = digest if isinstance(digest, str) else digest[backend.name]
         printer = backend.printer()
         fn = {name: statements(f, printer) for name, f in ir.functions.items()}
-        for template, pattern in backend.templates.items():
-            context = dict(ir=ir, input_hash=digest, header=backend.header(template, digest), fn=fn,
-                           p=prefix, P=prefix.upper(), guard=f"MODELGEN_{ident.upper()}_H")
-            texts[pattern.format(name=ir.name)] = staleness.seal(env.get_template(template).render(**context))
+        for template, file in backend.outputs(ir.name).items():
+            context = dict(ir=ir, input_hash=own, header=backend.header(template, own), fn=fn,
+                           interface=backend.interface, p=prefix, P=prefix.upper(),
+                           guard=f"MODELGEN_{ident.upper()}_H")
+            texts[file] = staleness.seal(env.get_template(template).render(**context))
     return texts
 
 
@@ -114,8 +132,11 @@ def write_files(texts: dict[str, str], out_dir: Path) -> list[Path]:
     return written
 
 
-def stale_files(name: str, spec_files, out_dir: Path) -> list[Path]:
+def stale_files(name: str, spec_files, out_dir: Path, backends=None) -> list[Path]:
     """Generated files of model ``name`` in ``out_dir`` that are missing or out of date."""
-    digest = input_hash(spec_files)
-    return [Path(out_dir) / filename for filename in output_names(name).values()
-            if not staleness.is_current(Path(out_dir) / filename, digest)]
+    out = []
+    for backend in _backends(backends):
+        digest = input_hash(spec_files, backend)
+        out += [Path(out_dir) / file for file in backend.outputs(name).values()
+                if not staleness.is_current(Path(out_dir) / file, digest)]
+    return out

@@ -28,7 +28,7 @@ TVR_WEIGHT = opt.TVR_WEIGHT
 @click.option("--jobs", type=opt.workers_type(0), default=1, show_default=True,
               help=f"Worker processes (1: in this process; 0: one per usable CPU; at most {opt.max_workers()}).")
 @click.option("--refine", is_flag=True, help="Refine each fit by output error (simulate and match, casadi).")
-@click.option("--strategy", type=click.Choice(["auto", "equation-error", "algebraic", "output-error"]),
+@click.option("--strategy", type=opt.Choices(opt.fit_strategies),
               default="auto", show_default=True, help="Identification strategy (auto: from the law and the data).")
 @click.option("--discover", is_flag=True,
               help="Also discover the law's structure by full-library sparse regression; writes "

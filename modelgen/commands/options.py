@@ -224,3 +224,34 @@ quiet_option = click.option("--quiet", is_flag=True, callback=_set_verbosity,
 #: ``-v`` / ``--verbose``: details of every stage (DEBUG log lines)
 verbose_option = click.option("-v", "--verbose", count=True, expose_value=False, callback=_set_verbosity,
                               help="Details of every stage (debug lines).")
+
+
+class Choices(click.Choice):
+    """A choice whose values come from where they are registered, read when first needed
+    (``--help`` of the group and the other commands never import them)."""
+
+    def __init__(self, values):
+        self._values = values
+        super().__init__((), case_sensitive=True)
+
+    @property
+    def choices(self):
+        return tuple(self._values())
+
+    @choices.setter
+    def choices(self, value):
+        pass
+
+
+def evaluator_backends() -> list[str]:
+    """``--backend``: auto, the generated backends that have an evaluator, reference."""
+    from ..model import backends
+
+    return list(backends())
+
+
+def fit_strategies() -> list[str]:
+    """``--strategy`` / ``--fit-strategy``: auto and the registered identification strategies."""
+    from ..identify.fit import STRATEGIES
+
+    return ["auto", *STRATEGIES]

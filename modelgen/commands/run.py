@@ -54,12 +54,12 @@ from .reading import data_source, read_options, reader_options
 @click.option("--brake-frequency", "brake_frequency", type=opt.BRAKE_FREQUENCY, default=None, metavar="HZ",
               help="Squeal frequency of the brake the model stands for: places the friction law's physical time "
                    "scale on the time-scale sweep (default: the squeal band 1-16 kHz).")
-@click.option("--backend", type=click.Choice(["auto", "c", "numpy", "reference"]), default="auto",
+@click.option("--backend", type=opt.Choices(opt.evaluator_backends), default="auto",
               show_default=True, help="Evaluator of the eigenvalues.")
 @click.option("--refine", is_flag=True,
               help="Refine equation-error fits by output error (casadi) where that fits the data better.")
 @click.option("--fit-strategy", "fit_strategy", default="auto", show_default=True,
-              type=click.Choice(["auto", "equation-error", "algebraic", "output-error"]),
+              type=opt.Choices(opt.fit_strategies),
               help="Identification strategy for every law (auto: from each law and the data).")
 @reader_options
 @click.option("--set", "assignments", multiple=True, metavar="NAME=VALUE",
