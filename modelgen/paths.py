@@ -16,7 +16,8 @@ def _package_dir(package: str) -> Path:
 
 
 def templates_dir() -> Path:
-    """Root of the jinja2 templates: one folder per backend (``numpy/``, ``c/``, ``docs/``)."""
+    """Root of the docs-page and report templates (``docs/``, ``report/``); a code-generation
+    backend keeps its own templates in its folder (``modelgen/codegen/backends/<name>/templates/``)."""
     return _package_dir("modelgen.templates")
 
 

@@ -327,158 +327,226 @@ def derive(spec: ModelSpec) -> SymbolicModel:
 
 
 def _derive(spec: ModelSpec) -> SymbolicModel:
-    mech, law = spec.mechanics, spec.law
-    where = _Where(spec)
-    mech_file, law_file = where.mech, where.law
-    params = tuple(_real(name) for name in spec.parameters)
-    psym = dict(zip(spec.parameters, params))
-    coords = tuple(_real(c.name) for c in mech.coordinates)
-    velocities = tuple(_real(f"{c.name}_dot") for c in mech.coordinates)
-    vel_of = {c.name: v for c, v in zip(mech.coordinates, velocities)}
-    algebraic = tuple(_real(a.name) for a in mech.algebraic)
-    fstates = tuple(_real(s.name) for s in law.states)
-    inputs = tuple(_real(name) for name in law.inputs)
-    placeholder = _real(mech.coefficient)
+    """The derivation in its steps (:class:`_Derivation`), in this order."""
+    d = _Derivation(spec)
+    d.read_mechanics()
+    d.read_law()
+    d.equations_of_motion()
+    d.steady_state_equations()
+    d.validity_conditions()
+    d.steady_state()
+    d.linearisation()
+    return d.result()
 
-    # mechanics namespace: definitions expand in place
-    ns_mech = {name: psym[name] for name in mech.parameters}
-    ns_mech.update({c.name: s for c, s in zip(mech.coordinates, coords)})
-    defaults = {psym[name]: p.default for name, p in spec.parameters.items()}
-    at_defaults = {symbol: sp.Float(value) for symbol, value in defaults.items()}
 
-    def checked(tree, namespace, source, key, velocities=None):
+class _Derivation:
+    """The steps of :func:`_derive`, sharing the model's symbols and namespaces.
+
+    Each step reads what the earlier ones set: the mechanics' definitions and contact
+    quantities, the friction law, the equations of motion (as written and in the assumed
+    steady-sliding form), the steady-state equations, the validity conditions, the steady
+    state (closed form or Newton's start) and the linearisation (MAD matrices, state
+    matrix, coupling terms).
+    """
+
+    def __init__(self, spec: ModelSpec):
+        mech, law = spec.mechanics, spec.law
+        self.spec, self.mech, self.law = spec, mech, law
+        self.where = _Where(spec)
+        self.params = tuple(_real(name) for name in spec.parameters)
+        psym = dict(zip(spec.parameters, self.params))
+        self.coords = tuple(_real(c.name) for c in mech.coordinates)
+        self.velocities = tuple(_real(f"{c.name}_dot") for c in mech.coordinates)
+        self.vel_of = {c.name: v for c, v in zip(mech.coordinates, self.velocities)}
+        self.algebraic = tuple(_real(a.name) for a in mech.algebraic)
+        self.fstates = tuple(_real(s.name) for s in law.states)
+        self.inputs = tuple(_real(name) for name in law.inputs)
+        self.placeholder = _real(mech.coefficient)
+        # mechanics namespace: definitions expand in place
+        self.ns_mech = {name: psym[name] for name in mech.parameters}
+        self.ns_mech.update({c.name: s for c, s in zip(mech.coordinates, self.coords)})
+        self.defaults = {psym[name]: p.default for name, p in spec.parameters.items()}
+        self.at_defaults = {symbol: sp.Float(value) for symbol, value in self.defaults.items()}
+
+    def checked(self, tree, namespace, source, key, velocities=None):
         """The sympy form of a tree; finite as written, and finite and real at the defaults."""
         expr = _finite(expressions.to_sympy(tree, namespace, velocities), (source, key))
-        problem = _bad(_number(expr, at_defaults))
+        problem = _bad(_number(expr, self.at_defaults))
         if problem:
             raise _fail((source, key), f"the value at the default parameters is {problem}")
         return expr
 
-    definitions = {}
-    for name, q in mech.definitions.items():
-        ns_mech[name] = definitions[name] = checked(q.tree, ns_mech, mech_file, f"definitions.{name}", vel_of)
-    contact = {name: checked(q.tree, ns_mech, mech_file, f"contact.{name}", vel_of)
-               for name, q in mech.contact.items()}
-    # positive stand-ins for contact quantities declared "> 0" (steady-sliding branch)
-    positive = {name: sp.Dummy(name, positive=True) for name in _positive_contact(mech, law)}
+    # ------------------------------------------------------------------ the model files
 
-    law_obj, ns_law = friction_law(law, lambda tree, namespace, key: checked(tree, namespace, law_file, key))
-    law_obj.defaults = {name: spec.parameters[name].default for name in law.parameters}
-    rates_law, coefficient_law = law_obj.rates, law_obj.coefficient
-    definitions.update(law_obj.definitions)
+    def read_mechanics(self) -> None:
+        """Definitions (expanded in place) and contact quantities; positive stand-ins for
+        contact quantities declared "> 0" (the steady-sliding branch)."""
+        mech, file = self.mech, self.where.mech
+        self.definitions = {}
+        for name, q in mech.definitions.items():
+            self.ns_mech[name] = self.definitions[name] = self.checked(q.tree, self.ns_mech, file,
+                                                                       f"definitions.{name}", self.vel_of)
+        self.contact = {name: self.checked(q.tree, self.ns_mech, file, f"contact.{name}", self.vel_of)
+                        for name, q in mech.contact.items()}
+        self.positive = {name: sp.Dummy(name, positive=True) for name in _positive_contact(mech, self.law)}
 
-    def mech_expr(tree, contact_values):
-        ns = dict(ns_mech)
+    def read_law(self) -> None:
+        law_obj, self.ns_law = friction_law(
+            self.law, lambda tree, namespace, key: self.checked(tree, namespace, self.where.law, key))
+        law_obj.defaults = {name: self.spec.parameters[name].default for name in self.law.parameters}
+        self.law_obj = law_obj
+        self.definitions.update(law_obj.definitions)
+
+    def mech_expr(self, tree, contact_values):
+        ns = dict(self.ns_mech)
         ns.update(contact_values)
-        ns.update({a.name: s for a, s in zip(mech.algebraic, algebraic)})
-        ns[mech.coefficient] = placeholder
-        return expressions.to_sympy(tree, ns, vel_of)
+        ns.update({a.name: s for a, s in zip(self.mech.algebraic, self.algebraic)})
+        ns[self.mech.coefficient] = self.placeholder
+        return expressions.to_sympy(tree, ns, self.vel_of)
 
-    def compose(contact_values):
+    def compose(self, contact_values):
         """Forces, residuals, rates and coefficient with the law plugged in."""
-        input_values = {sym: contact_values[name] for name, sym in zip(law.inputs, inputs)}
-        coefficient = coefficient_law.subs(input_values)
-        forces = [mech_expr(c.force, contact_values).subs(placeholder, coefficient) for c in mech.coordinates]
-        residuals = [mech_expr(a.residual, contact_values).subs(placeholder, coefficient) for a in mech.algebraic]
-        rates = [rate.subs(input_values) for rate in rates_law]
+        mech = self.mech
+        input_values = {sym: contact_values[name] for name, sym in zip(self.law.inputs, self.inputs)}
+        coefficient = self.law_obj.coefficient.subs(input_values)
+        forces = [self.mech_expr(c.force, contact_values).subs(self.placeholder, coefficient)
+                  for c in mech.coordinates]
+        residuals = [self.mech_expr(a.residual, contact_values).subs(self.placeholder, coefficient)
+                     for a in mech.algebraic]
+        rates = [rate.subs(input_values) for rate in self.law_obj.rates]
         return forces, residuals, rates, coefficient
 
-    masses = [checked(c.mass, ns_mech, mech_file, f"coordinates.{c.name}.mass") for c in mech.coordinates]
-    _check_masses(mech, masses, at_defaults)
-    for c in mech.coordinates:
-        _finite(mech_expr(c.force, contact), (mech_file, f"coordinates.{c.name}.force"))
-    for a in mech.algebraic:
-        _finite(mech_expr(a.residual, contact), (mech_file, f"algebraic.{a.name}.residual"))
-    forces, residuals, rates, coefficient = compose(contact)
-    # assumed (steady-sliding) form: contact quantities positive, then expanded
-    forces_p, residuals_p, rates_p, _ = compose({**contact, **positive})
-    back = {positive[name]: contact[name] for name in positive}
-    forces_a = [f.subs(back) for f in forces_p]
-    residuals_a = [r.subs(back) for r in residuals_p]
-    rates_a = [r.subs(back) for r in rates_p]
+    # ------------------------------------------------------------------ equations
 
-    eliminated = _solve_algebraic(mech, algebraic, residuals)
-    eliminated_a = _solve_algebraic(mech, algebraic, residuals_a)
-    accel = [_tidy(f.subs(eliminated) / m) for f, m in zip(forces, masses)]
-    rhs = sp.Matrix(list(velocities) + accel + [r.subs(eliminated) for r in rates])
-    rhs_a = sp.Matrix(list(velocities) + [_tidy(f.subs(eliminated_a) / m) for f, m in zip(forces_a, masses)]
-                      + [r.subs(eliminated_a) for r in rates_a])
+    def equations_of_motion(self) -> None:
+        """Masses, the equations as written and in the assumed (steady-sliding) form, the
+        algebraic unknowns eliminated, the first-order right-hand side."""
+        mech, file, contact = self.mech, self.where.mech, self.contact
+        self.masses = [self.checked(c.mass, self.ns_mech, file, f"coordinates.{c.name}.mass")
+                       for c in mech.coordinates]
+        _check_masses(mech, self.masses, self.at_defaults)
+        for c in mech.coordinates:
+            _finite(self.mech_expr(c.force, contact), (file, f"coordinates.{c.name}.force"))
+        for a in mech.algebraic:
+            _finite(self.mech_expr(a.residual, contact), (file, f"algebraic.{a.name}.residual"))
+        self.forces, self.residuals, self.rates, self.coefficient = self.compose(contact)
+        # assumed (steady-sliding) form: contact quantities positive, then expanded
+        forces_p, residuals_p, rates_p, _ = self.compose({**contact, **self.positive})
+        self.back = {self.positive[name]: contact[name] for name in self.positive}
+        self.forces_a = [f.subs(self.back) for f in forces_p]
+        self.residuals_a = [r.subs(self.back) for r in residuals_p]
+        self.rates_a = [r.subs(self.back) for r in rates_p]
 
-    mad = coords + algebraic + fstates
-    eq_syms = tuple(_real(f"{s}_0") for s in mad)
-    at_rest = {v: 0 for v in velocities}
-    equations = [f.subs(at_rest) for f in forces_a] + [r.subs(at_rest) for r in residuals_a] + \
-                [r.subs(at_rest) for r in rates_a]
-    to_eq = dict(zip(mad, eq_syms))
+        eliminated = _solve_algebraic(mech, self.algebraic, self.residuals)
+        eliminated_a = _solve_algebraic(mech, self.algebraic, self.residuals_a)
+        accel = [_tidy(f.subs(eliminated) / m) for f, m in zip(self.forces, self.masses)]
+        self.rhs = sp.Matrix(list(self.velocities) + accel + [r.subs(eliminated) for r in self.rates])
+        self.rhs_a = sp.Matrix(list(self.velocities)
+                               + [_tidy(f.subs(eliminated_a) / m) for f, m in zip(self.forces_a, self.masses)]
+                               + [r.subs(eliminated_a) for r in self.rates_a])
 
-    conditions = []
-    keyed = [(mech_file, f"validity[{i}].condition") for i in range(len(mech.validity))] + \
-            [(law_file, f"validity[{i}].condition") for i in range(len(law.validity))]
-    for cond, cond_where in zip(list(mech.validity) + list(law.validity), keyed):
-        ns = dict(ns_mech)
-        ns.update(contact)
-        ns.update(ns_law)
-        ns.update({name: sym for name, sym in zip(law.inputs, inputs)})
-        expr = expressions.to_sympy(cond.tree, ns, vel_of)
-        expr = expr.subs({sym: contact[name] for name, sym in zip(law.inputs, inputs)})
-        conditions.append((cond.reason, _finite(_tidy(expr.subs(at_rest).subs(to_eq)), cond_where)))
+    def steady_state_equations(self) -> None:
+        """The MAD coordinates, their steady-state symbols and the equations at rest."""
+        self.mad = self.coords + self.algebraic + self.fstates
+        self.eq_syms = tuple(_real(f"{s}_0") for s in self.mad)
+        self.at_rest = {v: 0 for v in self.velocities}
+        at_rest = self.at_rest
+        self.equations = [f.subs(at_rest) for f in self.forces_a] + [r.subs(at_rest) for r in self.residuals_a] + \
+                         [r.subs(at_rest) for r in self.rates_a]
+        self.to_eq = dict(zip(self.mad, self.eq_syms))
 
-    equation_keys = [where.of(u) for u in mad]
-    solution, chain, notes, extra, polynomial = _solve_equilibrium(
-        equations, list(mad), defaults, conditions, to_eq, spec, coords,
-        _contact_coords(contact, coords, velocities), equation_keys)
-    residual = sp.Matrix(equations).subs(to_eq)
-    if solution is not None:
-        chain = [(to_eq[u], _tidy(value.subs(to_eq))) for u, value in chain]
-        equilibrium = {}
-        for symbol, value in chain:  # params only; repeated subexpressions are left for CSE
-            equilibrium[symbol] = value.subs(equilibrium)
-        equilibrium = {to_eq[s]: equilibrium[to_eq[s]] for s in mad}
-        guess = dict(equilibrium)
-    else:
-        equilibrium = None
-        chain = []
-        guess = _default_guess(spec, where, residual, eq_syms, at_defaults, len(coords) + len(algebraic),
-                               _frictionless(mech, mech_expr, contact, positive, back, placeholder, at_rest, to_eq),
-                               fstates)
-    validity = conditions + extra
+    def validity_conditions(self) -> None:
+        """``(reason, expression)`` of the mechanics' and the law's conditions, at steady state."""
+        mech, law, contact = self.mech, self.law, self.contact
+        self.conditions = []
+        keyed = [(self.where.mech, f"validity[{i}].condition") for i in range(len(mech.validity))] + \
+                [(self.where.law, f"validity[{i}].condition") for i in range(len(law.validity))]
+        for cond, cond_where in zip(list(mech.validity) + list(law.validity), keyed):
+            ns = dict(self.ns_mech)
+            ns.update(contact)
+            ns.update(self.ns_law)
+            ns.update({name: sym for name, sym in zip(law.inputs, self.inputs)})
+            expr = expressions.to_sympy(cond.tree, ns, self.vel_of)
+            expr = expr.subs({sym: contact[name] for name, sym in zip(law.inputs, self.inputs)})
+            self.conditions.append((cond.reason, _finite(_tidy(expr.subs(self.at_rest).subs(self.to_eq)),
+                                                         cond_where)))
 
-    M, D, K = _mad_matrices(masses, forces_a, residuals_a, rates_a, coords, velocities, algebraic, fstates)
-    sub_eq = dict(to_eq)
-    sub_eq.update(at_rest)
-    M, D, K = (_tidy(mat.subs(sub_eq)) for mat in (M, D, K))
-    states = coords + velocities + fstates
-    A = _tidy(rhs_a.jacobian(states).subs(sub_eq))
+    # ------------------------------------------------------------------ steady state
 
-    rates_m = sp.Matrix(rates_a) if fstates else sp.zeros(0, 1)
-    forces_mu = sp.Matrix([mech_expr(c.force, {**contact, **positive}) for c in mech.coordinates])
-    forces_mu = forces_mu.subs(_solve_algebraic(mech, algebraic, [mech_expr(a.residual, {**contact, **positive})
-                                                                   for a in mech.algebraic])).subs(back)
-    coupling = {
-        "df_mu_dxdot": _jac(rates_m, velocities, len(fstates)).subs(sub_eq),
-        "df_mu_dx": _jac(rates_m, coords, len(fstates)).subs(sub_eq),
-        "df_mu_dmu": _jac(rates_m, fstates, len(fstates)).subs(sub_eq),
-        "df_x_dmu": forces_mu.jacobian([placeholder]).subs(placeholder, coefficient).subs(sub_eq),
-    }
-    coupling = {key: _tidy(value) for key, value in coupling.items()}
-    _check_at_defaults(where, at_defaults, equilibrium, eq_syms, mad, validity, (M, D, K), A, len(coords))
+    def steady_state(self) -> None:
+        """The closed-form steady state (and its chain), or Newton's start without one."""
+        to_eq, mad = self.to_eq, self.mad
+        equation_keys = [self.where.of(u) for u in mad]
+        solution, chain, self.notes, extra, self.polynomial = _solve_equilibrium(
+            self.equations, list(mad), self.defaults, self.conditions, to_eq, self.spec, self.coords,
+            _contact_coords(self.contact, self.coords, self.velocities), equation_keys)
+        self.residual = sp.Matrix(self.equations).subs(to_eq)
+        if solution is not None:
+            self.chain = [(to_eq[u], _tidy(value.subs(to_eq))) for u, value in chain]
+            equilibrium = {}
+            for symbol, value in self.chain:  # params only; repeated subexpressions are left for CSE
+                equilibrium[symbol] = value.subs(equilibrium)
+            self.equilibrium = {to_eq[s]: equilibrium[to_eq[s]] for s in mad}
+            self.guess = dict(self.equilibrium)
+        else:
+            self.equilibrium = None
+            self.chain = []
+            frictionless = _frictionless(self.mech, self.mech_expr, self.contact, self.positive, self.back,
+                                         self.placeholder, self.at_rest, to_eq)
+            self.guess = _default_guess(self.spec, self.where, self.residual, self.eq_syms, self.at_defaults,
+                                        len(self.coords) + len(self.algebraic), frictionless, self.fstates)
+        self.validity = self.conditions + extra
 
-    operating_point = None
-    if mech.operating_point is not None:
-        operating_point = {name: _tidy(contact[name].subs(at_rest).subs(to_eq))
-                           for name in mech.operating_point.quantities}
-    return SymbolicModel(
-        name=spec.name, params=params, coords=coords, velocities=velocities, algebraic=algebraic,
-        friction_states=fstates, mad_coords=mad, states=states, rhs=rhs, equilibrium_symbols=eq_syms,
-        equilibrium=equilibrium, equilibrium_residual=residual, equilibrium_guess=guess, validity=validity,
-        M=M, D=D, K=K, A=A, coupling=coupling, n_finite=len(states), friction_law=law_obj,
-        contact=contact, definitions=definitions,
-        equations={"masses": masses, "forces": forces, "residuals": residuals, "coefficient": coefficient,
-                   "rates": rates},
-        equilibrium_notes=notes, equilibrium_chain=chain, equilibrium_polynomial=polynomial,
-        parameter_defaults=defaults, operating_point=operating_point,
-        operating_point_description=mech.operating_point.description if mech.operating_point else "",
-    )
+    # ------------------------------------------------------------------ linearisation
+
+    def linearisation(self) -> None:
+        """MAD matrices, the state matrix and the coupling terms at the steady state; all
+        checked finite and real at the defaults."""
+        M, D, K = _mad_matrices(self.masses, self.forces_a, self.residuals_a, self.rates_a, self.coords,
+                                self.velocities, self.algebraic, self.fstates)
+        self.sub_eq = dict(self.to_eq)
+        self.sub_eq.update(self.at_rest)
+        self.M, self.D, self.K = (_tidy(mat.subs(self.sub_eq)) for mat in (M, D, K))
+        self.states = self.coords + self.velocities + self.fstates
+        self.A = _tidy(self.rhs_a.jacobian(self.states).subs(self.sub_eq))
+        self.coupling = self._coupling()
+        _check_at_defaults(self.where, self.at_defaults, self.equilibrium, self.eq_syms, self.mad, self.validity,
+                           (self.M, self.D, self.K), self.A, len(self.coords))
+
+    def _coupling(self) -> dict:
+        mech, sub_eq, fstates = self.mech, self.sub_eq, self.fstates
+        values = {**self.contact, **self.positive}
+        rates_m = sp.Matrix(self.rates_a) if fstates else sp.zeros(0, 1)
+        forces_mu = sp.Matrix([self.mech_expr(c.force, values) for c in mech.coordinates])
+        forces_mu = forces_mu.subs(_solve_algebraic(mech, self.algebraic, [self.mech_expr(a.residual, values)
+                                                                           for a in mech.algebraic])).subs(self.back)
+        coupling = {
+            "df_mu_dxdot": _jac(rates_m, self.velocities, len(fstates)).subs(sub_eq),
+            "df_mu_dx": _jac(rates_m, self.coords, len(fstates)).subs(sub_eq),
+            "df_mu_dmu": _jac(rates_m, fstates, len(fstates)).subs(sub_eq),
+            "df_x_dmu": forces_mu.jacobian([self.placeholder]).subs(self.placeholder, self.coefficient).subs(sub_eq),
+        }
+        return {key: _tidy(value) for key, value in coupling.items()}
+
+    def result(self) -> SymbolicModel:
+        mech, spec = self.mech, self.spec
+        operating_point = None
+        if mech.operating_point is not None:
+            operating_point = {name: _tidy(self.contact[name].subs(self.at_rest).subs(self.to_eq))
+                               for name in mech.operating_point.quantities}
+        return SymbolicModel(
+            name=spec.name, params=self.params, coords=self.coords, velocities=self.velocities,
+            algebraic=self.algebraic, friction_states=self.fstates, mad_coords=self.mad, states=self.states,
+            rhs=self.rhs, equilibrium_symbols=self.eq_syms, equilibrium=self.equilibrium,
+            equilibrium_residual=self.residual, equilibrium_guess=self.guess, validity=self.validity,
+            M=self.M, D=self.D, K=self.K, A=self.A, coupling=self.coupling, n_finite=len(self.states),
+            friction_law=self.law_obj, contact=self.contact, definitions=self.definitions,
+            equations={"masses": self.masses, "forces": self.forces, "residuals": self.residuals,
+                       "coefficient": self.coefficient, "rates": self.rates},
+            equilibrium_notes=self.notes, equilibrium_chain=self.chain, equilibrium_polynomial=self.polynomial,
+            parameter_defaults=self.defaults, operating_point=operating_point,
+            operating_point_description=mech.operating_point.description if mech.operating_point else "",
+        )
 
 
 def _check_masses(mech, masses, at_defaults) -> None:
