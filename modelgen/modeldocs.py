@@ -323,112 +323,193 @@ def paper_comparison(model) -> list[dict]:
     parameters and states. Status is computed: symbolic equality where the expressions
     allow it, numbers at the defaults otherwise.
     """
-    import sympy as sp
-
-    sym = model.symbolic
-    P = {str(s): s for s in sym.params}
-    E = {str(s): s for s in sym.equilibrium_symbols}
-    X = [str(s) for s in sym.mad_coords]
-    if not {"m", "k1", "k2", "k", "c1", "c2", "v_belt", "g"} <= set(P) or X[:3] != ["x1", "x2", "F_r"]:
+    paper = _Paper.of(model)
+    if paper is None:
         return []
-    m, k1, k2, k, v, g = (P[n] for n in ("m", "k1", "k2", "k", "v_belt", "g"))
-    defaults = sym.parameter_defaults
-    eq = model.evaluator("reference").equilibrium()
-    at = {**defaults, **{E[f"{name}_0"]: float(value[0]) for name, value in eq.items()}}
-    num = lambda e: complex(sp.N(sp.sympify(e).subs(at)))  # noqa: E731
-    rows = []
+    rows = [paper.row_4()]
+    if not paper.has_ostermeyer_law():
+        return rows
+    rows += paper.rows_6_to_10()
+    rows += paper.rows_11_to_14()
+    rows += paper.rows_15_16()
+    rows.append(paper.row_17())
+    return rows
 
-    mu = E["mu_0"] if "mu_0" in E else P.get("mu")
-    if mu is None:  # the paper's eq. (4) has a coefficient that is a parameter or a state
-        return []
-    K11p, K22p, K12p = k1 + k / (2 * m), k2 + k / (2 * m), -k / (2 * m)
-    K_paper = sp.Matrix([[K11p, K12p, 1], [K12p, K22p, 0], [0, -mu * k2, 1]])
-    K_ours = sym.K[:3, :3]
-    same = sp.simplify((K_ours - K_paper).subs(m, 1)) == sp.zeros(3, 3)
-    differs_m = sp.simplify(K_ours - K_paper) != sp.zeros(3, 3)
-    mech_ok = same and sym.M[:3, :3] == sp.diag(m, m, 0) and sym.D[:2, :2] == sp.diag(P["c1"], P["c2"])
-    rows.append({
-        "eq": "4", "derived": "$K_{11} = k_1 + k/2,\\ K_{22} = k_2 + k/2,\\ K_{12} = K_{21} = -k/2$",
-        "status": ("agrees for $m = 1$ kg" + ("; differs for $m \\neq 1$" if differs_m else "")) if mech_ok
-        else "differs",
-        "why": ("the spring at 45° contributes $k\\cos^2 45° = k/2$ to the stiffness; a stiffness does not scale "
+
+def _close(a, b) -> bool:
+    return abs(a - b) <= 1e-9 * max(1.0, abs(b))
+
+
+class _Paper:
+    """The comparison's steps (:func:`paper_comparison`): the model's symbols by name, its
+    steady state at the defaults and the paper's expressions built from them."""
+
+    MECHANICS = {"m", "k1", "k2", "k", "c1", "c2", "v_belt", "g"}
+    LAW = {"alpha", "beta", "gamma", "delta", "epsilon", "T0"}
+
+    def __init__(self, model, P, E, X, mu):
+        import sympy as sp
+
+        self.sp = sp
+        self.sym = sym = model.symbolic
+        self.P, self.E, self.X, self.mu = P, E, X, mu
+        self.m, self.k1, self.k2, self.k, self.v, self.g = (P[n] for n in ("m", "k1", "k2", "k", "v_belt", "g"))
+        eq = model.evaluator("reference").equilibrium()
+        self.at = {**sym.parameter_defaults, **{E[f"{name}_0"]: float(value[0]) for name, value in eq.items()}}
+
+    @classmethod
+    def of(cls, model):
+        """The comparison of ``model``, or None for a model the paper does not describe."""
+        sym = model.symbolic
+        P = {str(s): s for s in sym.params}
+        E = {str(s): s for s in sym.equilibrium_symbols}
+        X = [str(s) for s in sym.mad_coords]
+        if not cls.MECHANICS <= set(P) or X[:3] != ["x1", "x2", "F_r"]:
+            return None
+        mu = E["mu_0"] if "mu_0" in E else P.get("mu")
+        if mu is None:  # the paper's eq. (4) has a coefficient that is a parameter or a state
+            return None
+        return cls(model, P, E, X, mu)
+
+    def num(self, expr) -> complex:
+        """The value at the defaults (parameters and steady state)."""
+        sp = self.sp
+        return complex(sp.N(sp.sympify(expr).subs(self.at)))
+
+    def has_ostermeyer_law(self) -> bool:
+        return self.LAW <= set(self.P) and self.X[3:] == ["mu", "T_p"]
+
+    # ------------------------------------------------------------------ eq. (4)
+
+    def row_4(self) -> dict:
+        sp, sym, P, m, k1, k2, k = self.sp, self.sym, self.P, self.m, self.k1, self.k2, self.k
+        K11p, K22p, K12p = k1 + k / (2 * m), k2 + k / (2 * m), -k / (2 * m)
+        K_paper = sp.Matrix([[K11p, K12p, 1], [K12p, K22p, 0], [0, -self.mu * k2, 1]])
+        K_ours = sym.K[:3, :3]
+        same = sp.simplify((K_ours - K_paper).subs(m, 1)) == sp.zeros(3, 3)
+        differs_m = sp.simplify(K_ours - K_paper) != sp.zeros(3, 3)
+        mech_ok = same and sym.M[:3, :3] == sp.diag(m, m, 0) and sym.D[:2, :2] == sp.diag(P["c1"], P["c2"])
+        return {
+            "eq": "4", "derived": "$K_{11} = k_1 + k/2,\\ K_{22} = k_2 + k/2,\\ K_{12} = K_{21} = -k/2$",
+            "status": ("agrees for $m = 1$ kg" + ("; differs for $m \\neq 1$" if differs_m else "")) if mech_ok
+            else "differs",
+            "why": self._why_4() if mech_ok else "the MAD matrices of the mechanics differ from eq. (4)",
+        }
+
+    def _why_4(self) -> str:
+        return ("the spring at 45° contributes $k\\cos^2 45° = k/2$ to the stiffness; a stiffness does not scale "
                 "with the mass, so the paper's $k/(2m)$ is $k/2$ for its $m = 1$ kg. The printed damping vector "
                 "has $x_2$ where $\\dot x_2$ belongs (typo). The friction row $F_r - \\mu k_2 x_2 = 0$ is the "
                 "paper's third row" + (
                     "; with the Ostermeyer law it gains the column $-k_2 x_{2,0} = F_{n,0}$ "
-                    "for $\\mu$ (the coupling $\\partial f_x/\\partial\\mu$)" if "mu_0" in E else ""))
-        if mech_ok else "the MAD matrices of the mechanics differ from eq. (4)",
-    })
-    law_names = {"alpha", "beta", "gamma", "delta", "epsilon", "T0"}
-    if not (law_names <= set(P) and X[3:] == ["mu", "T_p"]):
-        return rows
-    al, be, ga, de, ep, T0 = (P[n] for n in ("alpha", "beta", "gamma", "delta", "epsilon", "T0"))
-    z0, mu0, x0, Tp0 = E["x2_0"], E["mu_0"], E["x1_0"], E["T_p_0"]
-    sgn = 1  # |r|/r on the steady-sliding branch r > 0
-    printed = {
-        "6": (sym.D[3, 0], -al * mu0 * k2 * z0 * sgn, "D_{41}"),
-        "7": (sym.D[4, 0], de * ep * k2 * z0 * sgn, "D_{51}"),
-        "8": (sym.K[3, 1], al * mu0 * k2 * v * sgn, "K_{42}"),
-        "9": (sym.K[4, 1], -de * ep * k2 * v * sgn, "K_{52}"),
-        "10": (sym.K[3, 3], al * (be - k2 * z0 * v), "K_{44}"),
-    }
-    for number, (ours, paper, label) in printed.items():
-        ratio = sp.simplify(ours / paper)
-        status = "agrees" if ratio == 1 else "magnitude agrees, sign differs" if ratio == -1 else "differs"
+                    "for $\\mu$ (the coupling $\\partial f_x/\\partial\\mu$)" if "mu_0" in self.E else ""))
+
+    # ------------------------------------------------------------------ eqs. (6)-(10)
+
+    def rows_6_to_10(self) -> list[dict]:
+        sp, sym, P, E, k2, v = self.sp, self.sym, self.P, self.E, self.k2, self.v
+        al, be, de, ep = (P[n] for n in ("alpha", "beta", "delta", "epsilon"))
+        z0, mu0 = E["x2_0"], E["mu_0"]
+        sgn = 1  # |r|/r on the steady-sliding branch r > 0
+        printed = {
+            "6": (sym.D[3, 0], -al * mu0 * k2 * z0 * sgn, "D_{41}"),
+            "7": (sym.D[4, 0], de * ep * k2 * z0 * sgn, "D_{51}"),
+            "8": (sym.K[3, 1], al * mu0 * k2 * v * sgn, "K_{42}"),
+            "9": (sym.K[4, 1], -de * ep * k2 * v * sgn, "K_{52}"),
+            "10": (sym.K[3, 3], al * (be - k2 * z0 * v), "K_{44}"),
+        }
         why = {"agrees": "with $|r| = r$ on the steady-sliding branch",
                "magnitude agrees, sign differs": "eq. (1) places $-\\partial f_\\mu/\\partial(\\cdot)$ in D and K; "
                                                  "the printed term is $+\\partial f_\\mu/\\partial(\\cdot)$",
-               "differs": "see the matrices above"}[status]
-        rows.append({"eq": number, "derived": f"${label} = {tex(ours)}$", "status": status, "why": why})
+               "differs": "see the matrices above"}
+        rows = []
+        for number, (ours, paper, label) in printed.items():
+            ratio = sp.simplify(ours / paper)
+            status = "agrees" if ratio == 1 else "magnitude agrees, sign differs" if ratio == -1 else "differs"
+            rows.append({"eq": number, "derived": f"${label} = {tex(ours)}$", "status": status, "why": why[status]})
+        return rows
 
-    K11, K22, K12 = k1 + k / 2, k2 + k / 2, -k / 2
-    Pk = K12 - K11 * K22 / K12
-    den = v * k2 * (k2 * ga * ep + Pk)
-    A_paper = (Pk * be + k2 * ga * T0 - K11 / K12 * m * g * k2 * v) / den
-    B_paper = (K22 / K12 * m * g * be) / den
-    A_ours = -(Pk * be + k2 * ga * T0 + K11 / K12 * m * g * k2 * v) / den
-    B_ours = (K11 / K12 * m * g * be) / den
-    poly = sym.equilibrium_polynomial
-    poly_ok = poly is not None and str(poly[0]) == "x2_0" and len(poly[1]) == 3
-    if poly_ok:
+    # ------------------------------------------------------------------ eqs. (11)-(17): the steady state
+
+    def _stiffness(self):
+        k1, k2, k = self.k1, self.k2, self.k
+        K11, K22, K12 = k1 + k / 2, k2 + k / 2, -k / 2
+        return K11, K22, K12
+
+    def _coefficients(self):
+        """``(A_paper, B_paper, A_ours, B_ours)``: the normalised quadratic's coefficients as
+        printed (eqs. (15), (16)) and as derived."""
+        P, m, k2, v, g = self.P, self.m, self.k2, self.v, self.g
+        be, ga, ep, T0 = (P[n] for n in ("beta", "gamma", "epsilon", "T0"))
+        K11, K22, K12 = self._stiffness()
+        Pk = K12 - K11 * K22 / K12
+        den = v * k2 * (k2 * ga * ep + Pk)
+        A_paper = (Pk * be + k2 * ga * T0 - K11 / K12 * m * g * k2 * v) / den
+        B_paper = (K22 / K12 * m * g * be) / den
+        A_ours = -(Pk * be + k2 * ga * T0 + K11 / K12 * m * g * k2 * v) / den
+        B_ours = (K11 / K12 * m * g * be) / den
+        return A_paper, B_paper, A_ours, B_ours
+
+    def _polynomial_agrees(self, A_ours, B_ours) -> bool:
+        """The derived steady-state polynomial in x2_0 is the quadratic with ``A_ours``, ``B_ours``."""
+        sp, poly = self.sp, self.sym.equilibrium_polynomial
+        if poly is None or str(poly[0]) != "x2_0" or len(poly[1]) != 3:
+            return False
         a2, a1, a0 = poly[1]
-        poly_ok = sp.cancel(a1 / a2 - A_ours) == 0 and sp.cancel(a0 / a2 - B_ours) == 0
-    z_paper = num(-A_paper / 2 - sp.sqrt((A_paper / 2) ** 2 - B_paper))
-    z_ours = num(-A_ours / 2 - sp.sqrt((A_ours / 2) ** 2 - B_ours))
-    z_value = num(z0)
-    close = lambda a, b: abs(a - b) <= 1e-9 * max(1.0, abs(b))  # noqa: E731
-    rows.append({
-        "eq": "11", "derived": "$x_{2,0} = -A/2 - \\sqrt{(A/2)^2 - B}$ with the derived $A$, $B$",
-        "status": "agrees" if close(z_ours, z_value) else "differs",
-        "why": f"the branch with $F_n > 0$; with the printed (15)-(16) the formula gives {z_paper.real:.4f} "
-               f"instead of {z_value.real:.4f} at the defaults"})
-    x0_paper = -z0 * K22 / K12 - m * g / K12
-    rows.append({"eq": "12", "derived": f"${latex_name('x1_0')} = {tex(sp.cancel(x0_paper))}$",
-                 "status": "agrees" if close(num(x0_paper), num(x0)) else "differs",
-                 "why": "from the normal equation; the paper writes $K_{12}$ for $K_{21}$ (equal here)"})
-    r = -k2 * z0 * v
-    rows.append({"eq": "13", "derived": "$T_{p,0} = T_0 + \\varepsilon r$",
-                 "status": "agrees" if close(num(T0 + ep * r), num(Tp0)) else "differs", "why": "$\\dot T_p = 0$"})
-    rows.append({"eq": "14", "derived": "$\\mu_0 = \\gamma T_{p,0} / (\\beta + r)$",
-                 "status": "agrees" if close(num(ga * Tp0 / (be + r)), num(mu0)) else "differs",
-                 "why": "$\\dot \\mu = 0$"})
-    denominator = "v_{belt} k_2 (k_2\\gamma\\varepsilon + K_{12} - K_{11}K_{22}/K_{12})"
-    normalised = [
-        ("15", "A", "-\\dfrac{(K_{12} - K_{11}K_{22}/K_{12})\\beta + k_2\\gamma T_0 + (K_{11}/K_{12})\\, m g k_2 "
-                    "v_{belt}}{" + denominator + "}", A_ours, A_paper,
-         "signs: the $\\beta$ and $T_0$ terms carry the opposite sign of the $m g$ term"),
-        ("16", "B", "\\dfrac{(K_{11}/K_{12})\\, m g \\beta}{" + denominator + "}", B_ours, B_paper,
-         "$K_{11}$ where the paper prints $K_{22}$: the constant term comes from the tangential equation "
-         "$K_{11}x_{1,0} + K_{12}x_{2,0} + F_{r,0} = 0$"),
-    ]
-    for number, name, formula, ours, paper, why in normalised:
-        status = "not checked" if not poly_ok else "agrees" if close(num(paper), num(ours)) else "differs"
-        rows.append({"eq": number, "derived": f"${name} = {formula}$", "status": status,
-                     "why": f"{why} (derived {num(ours).real:.5f}, printed {num(paper).real:.5f} at the defaults); "
-                            "$x_{2,0}^2 + A x_{2,0} + B = 0$ is the polynomial above divided by $a_2$"})
-    r_ours = sym.contact.get("F_n", 0) * sym.contact.get("v_r", 0)
-    r_ours = sp.sympify(r_ours).subs(sym.at_equilibrium())
-    rows.append({"eq": "17", "derived": f"$r = F_n v_r = {tex(r_ours)}$",
-                 "status": "agrees" if sp.simplify(r_ours - r) == 0 else "differs",
-                 "why": "$F_n = -k_2 x_2$, $v_r = v_{belt} - \\dot x_1$ at rest"})
-    return rows
+        return sp.cancel(a1 / a2 - A_ours) == 0 and sp.cancel(a0 / a2 - B_ours) == 0
+
+    def rows_11_to_14(self) -> list[dict]:
+        sp, P, E, num, m, k2, v, g = self.sp, self.P, self.E, self.num, self.m, self.k2, self.v, self.g
+        be, ga, ep, T0 = (P[n] for n in ("beta", "gamma", "epsilon", "T0"))
+        z0, mu0, x0, Tp0 = E["x2_0"], E["mu_0"], E["x1_0"], E["T_p_0"]
+        A_paper, B_paper, A_ours, B_ours = self._coefficients()
+        z_paper = num(-A_paper / 2 - sp.sqrt((A_paper / 2) ** 2 - B_paper))
+        z_ours = num(-A_ours / 2 - sp.sqrt((A_ours / 2) ** 2 - B_ours))
+        z_value = num(z0)
+        _, K22, K12 = self._stiffness()
+        x0_paper = -z0 * K22 / K12 - m * g / K12
+        r = -k2 * z0 * v
+        return [
+            {"eq": "11", "derived": "$x_{2,0} = -A/2 - \\sqrt{(A/2)^2 - B}$ with the derived $A$, $B$",
+             "status": "agrees" if _close(z_ours, z_value) else "differs",
+             "why": f"the branch with $F_n > 0$; with the printed (15)-(16) the formula gives {z_paper.real:.4f} "
+                    f"instead of {z_value.real:.4f} at the defaults"},
+            {"eq": "12", "derived": f"${latex_name('x1_0')} = {tex(sp.cancel(x0_paper))}$",
+             "status": "agrees" if _close(num(x0_paper), num(x0)) else "differs",
+             "why": "from the normal equation; the paper writes $K_{12}$ for $K_{21}$ (equal here)"},
+            {"eq": "13", "derived": "$T_{p,0} = T_0 + \\varepsilon r$",
+             "status": "agrees" if _close(num(T0 + ep * r), num(Tp0)) else "differs", "why": "$\\dot T_p = 0$"},
+            {"eq": "14", "derived": "$\\mu_0 = \\gamma T_{p,0} / (\\beta + r)$",
+             "status": "agrees" if _close(num(ga * Tp0 / (be + r)), num(mu0)) else "differs",
+             "why": "$\\dot \\mu = 0$"},
+        ]
+
+    def rows_15_16(self) -> list[dict]:
+        num = self.num
+        A_paper, B_paper, A_ours, B_ours = self._coefficients()
+        poly_ok = self._polynomial_agrees(A_ours, B_ours)
+        denominator = "v_{belt} k_2 (k_2\\gamma\\varepsilon + K_{12} - K_{11}K_{22}/K_{12})"
+        normalised = [
+            ("15", "A", "-\\dfrac{(K_{12} - K_{11}K_{22}/K_{12})\\beta + k_2\\gamma T_0 + (K_{11}/K_{12})\\, m g k_2 "
+                        "v_{belt}}{" + denominator + "}", A_ours, A_paper,
+             "signs: the $\\beta$ and $T_0$ terms carry the opposite sign of the $m g$ term"),
+            ("16", "B", "\\dfrac{(K_{11}/K_{12})\\, m g \\beta}{" + denominator + "}", B_ours, B_paper,
+             "$K_{11}$ where the paper prints $K_{22}$: the constant term comes from the tangential equation "
+             "$K_{11}x_{1,0} + K_{12}x_{2,0} + F_{r,0} = 0$"),
+        ]
+        rows = []
+        for number, name, formula, ours, paper, why in normalised:
+            status = "not checked" if not poly_ok else "agrees" if _close(num(paper), num(ours)) else "differs"
+            rows.append({"eq": number, "derived": f"${name} = {formula}$", "status": status,
+                         "why": f"{why} (derived {num(ours).real:.5f}, printed {num(paper).real:.5f} at the defaults); "
+                                "$x_{2,0}^2 + A x_{2,0} + B = 0$ is the polynomial above divided by $a_2$"})
+        return rows
+
+    def row_17(self) -> dict:
+        sp, sym = self.sp, self.sym
+        r = -self.k2 * self.E["x2_0"] * self.v
+        r_ours = sym.contact.get("F_n", 0) * sym.contact.get("v_r", 0)
+        r_ours = sp.sympify(r_ours).subs(sym.at_equilibrium())
+        return {"eq": "17", "derived": f"$r = F_n v_r = {tex(r_ours)}$",
+                "status": "agrees" if sp.simplify(r_ours - r) == 0 else "differs",
+                "why": "$F_n = -k_2 x_2$, $v_r = v_{belt} - \\dot x_1$ at rest"}
