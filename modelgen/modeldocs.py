@@ -199,17 +199,7 @@ def _context(model) -> dict:
     build = lambda tree: expressions.to_sympy(tree, ns, vel)  # noqa: E731
     mech, law = spec.mechanics, spec.law
 
-    definitions = [{"lhs": latex_name(n), "rhs": tex(build(q.tree))} for n, q in mech.definitions.items()]
-    definitions += [{"lhs": latex_name(n), "rhs": tex(build(q.tree))} for n, q in law.definitions.items()]
-    contact = [{"lhs": latex_name(n), "rhs": tex(build(q.tree))} for n, q in mech.contact.items()]
-    motion = []
-    for c in mech.coordinates:
-        motion.append({"lhs": f"{tex(build(c.mass))}\\, {latex_name(c.name, 'ddot')}", "rhs": tex(build(c.force))})
-    for a in mech.algebraic:
-        motion.append({"lhs": "0", "rhs": tex(build(a.residual))})
-    for s in law.states:
-        motion.append({"lhs": latex_name(s.name, "dot"), "rhs": tex(build(s.rate))})
-
+    definitions, contact, motion = _model_file_rows(mech, law, build)
     ev = model.evaluator("reference")
     eq = ev.equilibrium()
     lam = ev.eigenvalues()[0]
@@ -217,21 +207,7 @@ def _context(model) -> dict:
     eigen = _eigen_rows(lam)
     max_re = float(lam.real.max())
     polynomial, chain, validity = _steady_state_rows(sym)
-
-    def mad_row(i):
-        X = sym.mad_coords[i]
-        if X in sym.coords:
-            return f"equation of motion of ${latex_name(str(X))}$"
-        if X in sym.algebraic:
-            return f"residual of ${latex_name(str(X))}$"
-        return f"rate of ${latex_name(str(X))}$"
-
-    coupling = []
-    labels = {"df_mu_dxdot": r"$\partial f_\mu / \partial \dot x$", "df_mu_dx": r"$\partial f_\mu / \partial x$",
-              "df_mu_dmu": r"$\partial f_\mu / \partial \mu$", "df_x_dmu": r"$\partial f_x / \partial \mu$"}
-    for key, value in sym.coupling.items():
-        if value.rows and value.cols:
-            coupling.append({"name": f"{labels.get(key, key)} (`{key}`)", "value": tex(value)})
+    coupling = _coupling_rows(sym)
 
     assumptions = ", ".join(f"${c.text.replace('_', '_')}$" for c in mech.validity)
     files = [{"name": p.name, "role": role, "text": p.read_text("utf-8").strip()}
@@ -260,13 +236,50 @@ def _context(model) -> dict:
         "x_vector": tex(sp.Matrix(sym.mad_coords)),
         "xd_vector": _column(latex_name(str(x), "dot") for x in sym.mad_coords),
         "xdd_vector": _column(latex_name(str(x), "ddot") for x in sym.mad_coords),
-        "row_meaning": "; ".join(mad_row(i) for i in range(len(sym.mad_coords))),
+        "row_meaning": "; ".join(_mad_row(sym, i) for i in range(len(sym.mad_coords))),
         "M": tex(sym.M), "D": tex(sym.D), "K": tex(sym.K), "A": tex(sym.A),
         "coupling": coupling, "eigenvalues": eigen,
         "stability": f"{'stable' if max_re < 0 else 'unstable'}, max Re(λ) = {max_re:.5f} 1/s",
         "comparison": paper_comparison(model),
         "files": files,
     }
+
+
+def _model_file_rows(mech, law, build):
+    """``(definitions, contact, motion)`` rows of the model files as written (``build``: tree -> sympy)."""
+    definitions = [{"lhs": latex_name(n), "rhs": tex(build(q.tree))} for n, q in mech.definitions.items()]
+    definitions += [{"lhs": latex_name(n), "rhs": tex(build(q.tree))} for n, q in law.definitions.items()]
+    contact = [{"lhs": latex_name(n), "rhs": tex(build(q.tree))} for n, q in mech.contact.items()]
+    motion = []
+    for c in mech.coordinates:
+        motion.append({"lhs": f"{tex(build(c.mass))}\\, {latex_name(c.name, 'ddot')}", "rhs": tex(build(c.force))})
+    for a in mech.algebraic:
+        motion.append({"lhs": "0", "rhs": tex(build(a.residual))})
+    for s in law.states:
+        motion.append({"lhs": latex_name(s.name, "dot"), "rhs": tex(build(s.rate))})
+    return definitions, contact, motion
+
+
+def _mad_row(sym, i: int) -> str:
+    """What row ``i`` of the MAD system is."""
+    X = sym.mad_coords[i]
+    if X in sym.coords:
+        return f"equation of motion of ${latex_name(str(X))}$"
+    if X in sym.algebraic:
+        return f"residual of ${latex_name(str(X))}$"
+    return f"rate of ${latex_name(str(X))}$"
+
+
+_COUPLING_LABELS = {"df_mu_dxdot": r"$\partial f_\mu / \partial \dot x$",
+                    "df_mu_dx": r"$\partial f_\mu / \partial x$",
+                    "df_mu_dmu": r"$\partial f_\mu / \partial \mu$",
+                    "df_x_dmu": r"$\partial f_x / \partial \mu$"}
+
+
+def _coupling_rows(sym) -> list[dict]:
+    """The non-empty coupling terms, labelled."""
+    return [{"name": f"{_COUPLING_LABELS.get(key, key)} (`{key}`)", "value": tex(value)}
+            for key, value in sym.coupling.items() if value.rows and value.cols]
 
 
 def _coefficient_text(model) -> str:
