@@ -30,8 +30,9 @@ rank  layer                       modules
 ====  ==========================  =====================================================
 
 Run ``python benchmarks/import_graph.py`` (``--list`` prints every arrow back up and every
-circle's members); ``tests/test_import_graph.py`` holds the project to no circle and at
-most :data:`MAX_UP` arrows back up.
+circle's members; ``--root OTHER/modelgen`` reads another checkout);
+``tests/test_import_graph.py`` holds the project to no circle and at most :data:`MAX_UP`
+arrows back up.
 """
 
 from __future__ import annotations
@@ -57,6 +58,8 @@ LAYERS: dict[str, int] = {
     "modelgen.modeldocs": 1, "modelgen.fe": 1,
     "modelgen.runtime": 0, "modelgen.errors": 0, "modelgen.paths": 0, "modelgen.staleness": 0,
     "modelgen.models": 0, "modelgen.profiles": 0,
+    # where two modules stood before modelgen/runtime/ held them (to measure an older checkout with --root)
+    "modelgen.atomic": 0, "modelgen.provenance": 0,
 }
 NAMES = {0: "runtime", 1: "symbolic/codegen", 2: "data", 3: "identify", 4: "uq/fe", 5: "report", 6: "commands/cli"}
 
@@ -221,8 +224,10 @@ def summary(graph: Graph) -> dict:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--list", action="store_true", help="print every arrow back up and every circle")
+    parser.add_argument("--root", type=Path, default=ROOT,
+                        help="the modelgen package folder to read (default: this checkout's)")
     args = parser.parse_args(argv)
-    s = summary(build())
+    s = summary(build(args.root))
     print(f"{s['modules']} modules, {s['imports']} imports of modelgen modules ({s['in_functions']} inside "
           f"functions); {len(s['circles'])} circle(s) ({sum(map(len, s['circles']))} modules); "
           f"{len(s['upward'])} import(s) back up a layer (allowed: {MAX_UP})")
