@@ -235,6 +235,25 @@ def _describe(fns, u) -> str:
 
 def _start(fns, u0, p, initial: Mapping) -> tuple[np.ndarray, dict]:
     """Start states (n,) and how each was found."""
+    fixed, methods = _given_states(fns, initial)
+    guess = np.array([fixed.get(i, 1.0) for i in range(len(fns.states))])
+    if len(fixed) == len(fns.states):
+        return guess, methods
+    _require_steady_state(fns, guess, u0, p, fixed)
+    try:
+        x0, how = steady_state(lambda x: fns.rates(x, u0, p), lambda x: fns.jacobian(x, u0, p), guess, fixed)
+    except NoSteadyState as exc:
+        free = [s for i, s in enumerate(fns.states) if i not in fixed]
+        raise UserError(f"law {fns.name!r}: no steady state of {', '.join(free)} at the first input "
+                        f"({_describe(fns, u0)}; {exc}); give start values with initial_state "
+                        f"(--initial-state NAME=VALUE)", source=fns.source) from None
+    methods.update({s: how for i, s in enumerate(fns.states) if i not in fixed})
+    return x0, methods
+
+
+def _given_states(fns, initial: Mapping) -> tuple[dict[int, float], dict[str, str]]:
+    """The start values given as numbers (state index -> value) and their method ``given``;
+    states given as ``steady`` are left to the steady-state search."""
     fixed, methods = {}, {}
     for name, value in initial.items():
         if name not in fns.states:
@@ -250,9 +269,12 @@ def _start(fns, u0, p, initial: Mapping) -> tuple[np.ndarray, dict]:
             raise UserError(f"initial_state: {name} = {value!r} is not finite")
         fixed[fns.states.index(name)] = number
         methods[name] = "given"
-    guess = np.array([fixed.get(i, 1.0) for i in range(len(fns.states))])
-    if len(fixed) == len(fns.states):
-        return guess, methods
+    return fixed, methods
+
+
+def _require_steady_state(fns, guess, u0, p, fixed) -> None:
+    """A free state whose rate does not depend on the free states and is nonzero has no
+    steady state: one line asking for its start value."""
     for i, name in enumerate(fns.states):
         if i in fixed:
             continue
@@ -262,12 +284,3 @@ def _start(fns, u0, p, initial: Mapping) -> tuple[np.ndarray, dict]:
             raise UserError(f"law {fns.name!r}: no steady state of {name}: its rate does not depend on the states "
                             f"and is {rate:g} at the first input ({_describe(fns, u0)}); give its start value "
                             f"with initial_state (--initial-state {name}=VALUE)", source=fns.source)
-    try:
-        x0, how = steady_state(lambda x: fns.rates(x, u0, p), lambda x: fns.jacobian(x, u0, p), guess, fixed)
-    except NoSteadyState as exc:
-        free = [s for i, s in enumerate(fns.states) if i not in fixed]
-        raise UserError(f"law {fns.name!r}: no steady state of {', '.join(free)} at the first input "
-                        f"({_describe(fns, u0)}; {exc}); give start values with initial_state "
-                        f"(--initial-state NAME=VALUE)", source=fns.source) from None
-    methods.update({s: how for i, s in enumerate(fns.states) if i not in fixed})
-    return x0, methods
