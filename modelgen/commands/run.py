@@ -54,12 +54,12 @@ from .reading import data_source, read_options, reader_options
 @click.option("--brake-frequency", "brake_frequency", type=opt.BRAKE_FREQUENCY, default=None, metavar="HZ",
               help="Squeal frequency of the brake the model stands for: places the friction law's physical time "
                    "scale on the time-scale sweep (default: the squeal band 1-16 kHz).")
-@click.option("--backend", type=click.Choice(["auto", "c", "numpy", "reference"]), default="auto",
+@click.option("--backend", type=opt.Choices(opt.evaluator_backends), default="auto",
               show_default=True, help="Evaluator of the eigenvalues.")
 @click.option("--refine", is_flag=True,
               help="Refine equation-error fits by output error (casadi) where that fits the data better.")
 @click.option("--fit-strategy", "fit_strategy", default="auto", show_default=True,
-              type=click.Choice(["auto", "equation-error", "algebraic", "output-error"]),
+              type=opt.Choices(opt.fit_strategies),
               help="Identification strategy for every law (auto: from each law and the data).")
 @reader_options
 @click.option("--set", "assignments", multiple=True, metavar="NAME=VALUE",
@@ -74,7 +74,8 @@ from .reading import data_source, read_options, reader_options
               help="Matrix models: held-back full solves that measure the reduced model's error.")
 @click.option("--fe-map", type=opt.FE_MAP, default=25, show_default=True,
               help="Matrix models: points per axis of the stability map (0: no map).")
-@click.option("--quiet", is_flag=True, help="No progress output.")
+@opt.quiet_option
+@opt.verbose_option
 def command(data, profile, columns, models, out_dir, seed, workers, scheduler, scheduler_timeout, mc, alphas, n_boot,
             bootstrap_method, block_length, operating_point, extremes_check, identification_draws, sweeps,
             brake_frequency, backend, refine, fit_strategy, contact, max_gap, force_offset, assignments, ranges,
@@ -85,14 +86,14 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     CDFs, bootstrap) and the model-error band (fuzzy alpha-cuts), and writes the results
     and a self-contained report.html into OUT.
     """
-    from ..atomic import StagedFolder, write_text
+    from ..runtime.atomic import StagedFolder, write_text
     from ..data import parse_column_mapping
     from ..report.equations import model_equations
     from ..report.write import summary_json, write_outputs
     from .. import registry
-    from ..uq.executor import make_executor
+    from ..runtime.executor import make_executor
     from ..uq.operating import check_declarations
-    from ..uq.progress import Stages
+    from ..runtime.progress import Stages
     from ..uq.study import StudyOptions, check_matrix_options, run_study
 
     # every argument is checked before any work: options, models, columns, output folder, scheduler
