@@ -41,3 +41,19 @@ def test_the_check_finds_a_planted_circle_and_upward_import(tmp_path):
     assert graph.circles(g) == [["modelgen.runtime.a", "modelgen.uq.b", "modelgen.uq.c"]]
     up = graph.upward(g)
     assert [(a.source, a.target, a.in_function) for a in up] == [("modelgen.runtime.a", "modelgen.uq.b", True)]
+
+
+def test_no_model_kind_switch_outside_the_two_model_implementations():
+    """Matrix and symbolic models differ by dispatch on their class (functools.singledispatch
+    in the step that needs it), never by comparing a model's ``kind`` string."""
+    import re
+    from pathlib import Path
+
+    import modelgen
+
+    switch = re.compile(r"""getattr\([^)]*["']kind["']|\.kind\s*[!=]=\s*["']matrices["']""")
+    root = Path(modelgen.__file__).parent
+    allowed = {root / "model.py", root / "fe" / "model.py", root / "fe" / "spec.py"}
+    found = [f"{p.relative_to(root)}:{n}" for p in sorted(root.rglob("*.py")) if p not in allowed
+             for n, line in enumerate(p.read_text().splitlines(), 1) if switch.search(line)]
+    assert found == []

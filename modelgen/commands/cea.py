@@ -37,8 +37,10 @@ def command(model, assignments, region, per_shift, max_shifts, fmt):
     """Eigenvalues of the matrix model MODEL (a .toml path) in a region of the complex plane."""
     from ..model import load_model
 
+    from ..fe.model import is_matrix_model
+
     loaded = load_model(model)
-    if getattr(loaded, "kind", "") != "matrices":
+    if not is_matrix_model(loaded):
         raise UserError("cea analyses matrix models (mechanics kind = \"matrices\"); use the Python API "
                         "for symbolic models", source=model)
     from ..fe.cea import CEAOptions

@@ -23,11 +23,13 @@ The declarations are checked for invariance when the model is derived
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import UserError
+from ..fe.model import FEModel
 
 #: dimensions a similarity exponent can refer to (``[similarity.exponents]``)
 DIMENSIONS = ("quantity", "time")
@@ -125,6 +127,7 @@ def reference_value(per_application) -> float:
     return float(np.median(values))
 
 
+@functools.singledispatch
 def operating_point(model, backend: str = "auto") -> dict:
     """The model's operating point at its default parameters.
 
@@ -135,8 +138,6 @@ def operating_point(model, backend: str = "auto") -> dict:
 
     from .. import registry
 
-    if getattr(model, "kind", "") == "matrices":
-        return _matrix_operating_point(model)
     symbolic = model.symbolic
     law = symbolic.friction_law
     if symbolic.operating_point is None:
@@ -161,7 +162,8 @@ def operating_point(model, backend: str = "auto") -> dict:
     return out
 
 
-def _matrix_operating_point(model) -> dict:
+@operating_point.register
+def _matrix_operating_point(model: FEModel, backend: str = "auto") -> dict:
     """:func:`operating_point` of a matrix model: its ``[contact]`` operating values at the
     default parameters (with the steady coefficient they imply)."""
     from ..fe.evaluator import operating_values

@@ -63,3 +63,8 @@ class FEModel:
 def load_fe_model(path) -> FEModel:
     """Load a composed model file whose mechanics file has ``kind = "matrices"``."""
     return FEModel(read_fe_model(path))
+
+
+def is_matrix_model(model) -> bool:
+    """Whether a loaded ``model`` has matrix mechanics (is studied by the FE step)."""
+    return isinstance(model, FEModel)

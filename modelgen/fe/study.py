@@ -50,6 +50,7 @@ import numpy as np
 from ..errors import UserError
 from ..runtime.progress import Stages
 from .cea import CEAOptions
+from .model import is_matrix_model
 from .evaluator import SparseEvaluator, max_real_of, resolve_region
 from .stability import DIVERGENCE, FLUTTER, MARGINAL, classify, decisive_max_real, verdict
 
@@ -109,7 +110,7 @@ def operating_names(model) -> tuple[str, ...]:
 def check_options(models: dict, options: FEStudyOptions) -> None:
     """Every fixed or ranged name is a mechanics parameter of a matrix model of the study
     (one line naming it otherwise), before any work."""
-    matrix = {name: m for name, m in models.items() if getattr(m, "kind", "") == "matrices"}
+    matrix = {name: m for name, m in models.items() if is_matrix_model(m)}
     if not matrix and options != FEStudyOptions(values=options.values, ranges=options.ranges):
         raise UserError("--fe-solver, --fe-checks and --fe-map apply to matrix (FE) models; --models names none")
     for option, names in (("--set", options.values), ("--range", options.ranges)):

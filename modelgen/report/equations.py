@@ -6,6 +6,9 @@ with sympy's unicode pretty-printer so the report needs no math renderer.
 
 from __future__ import annotations
 
+import functools
+
+from ..fe.model import FEModel
 
 MAX_WIDTH = 110
 
@@ -36,7 +39,41 @@ def _law_item(law) -> tuple[str, str]:
     return f"Friction law ({law.name})", f"COF = {_pretty(law.coefficient)}"
 
 
-def matrix_model_equations(model) -> list[tuple[str, str]]:
+@functools.singledispatch
+def model_equations(model) -> list[tuple[str, str]]:
+    """[(title, text)] for one model: friction law, first-order system, MAD matrices
+    M, D, K of eq. (1), equilibrium and validity conditions. Items the symbolic model does
+    not provide are left out. A matrix (FE) model: :func:`matrix_model_equations`."""
+    import sympy
+
+    sm = model.symbolic
+    items = [_law_item(sm.friction_law)]
+    lhs = sympy.Matrix([sympy.Symbol(f"d{s}/dt") for s in sm.states])
+    items.append(("First-order system y' = f(y, p) (algebraic friction force eliminated)",
+                  _pretty(sympy.Eq(lhs, sm.rhs, evaluate=False))))
+    coords = ", ".join(str(c) for c in sm.mad_coords)
+    for name in ("M", "D", "K"):
+        mat = getattr(sm, name, None)
+        if mat is not None:
+            items.append((f"MAD form, matrix {name} (rows/columns {coords}), at the equilibrium", _pretty(mat)))
+    closed = "\n\n".join(f"{k} = {_pretty(v)}" for k, v in (sm.equilibrium or {}).items())
+    if closed and _fits(closed):
+        items.append(("Equilibrium (steady sliding), closed form", closed))
+    elif getattr(sm, "equilibrium_residual", None) is not None:
+        rows = [_pretty(sympy.Eq(r, 0)) for r in list(sm.equilibrium_residual)]
+        note = " (closed form solved by modelgen; printed here as the conditions it satisfies)" if closed else ""
+        items.append(("Equilibrium (steady sliding): conditions" + note, "\n\n".join(rows)))
+    if sm.validity:
+        items.append(("Validity conditions (each must be > 0)",
+                      "\n".join(f"{reason}:  {_short(expr)} > 0" for reason, expr in sm.validity)))
+    items.append(("Stability criterion",
+                  f"{sm.n_finite} finite eigenvalues of det(λ² M + λ D + K) = 0 (eigenvalues of the "
+                  "state matrix A); stable ⇔ max Re(λ) < 0"))
+    return items
+
+
+@model_equations.register
+def matrix_model_equations(model: FEModel) -> list[tuple[str, str]]:
     """[(title, text)] for a matrix (FE) model: the friction law, the parametric QEP as the
     mechanics file assembles it, the matrices read, how the law couples (MAD augmentation),
     the validity conditions and the stability criterion in the analysed region."""
@@ -66,38 +103,4 @@ def matrix_model_equations(model) -> list[tuple[str, str]]:
              if region else "the analysed region")
     items.append(("Stability criterion", f"every eigenvalue in {where} (sparse shift-invert CEA or the reduced "
                                          "model); stable ⇔ max Re(λ) < 0 there"))
-    return items
-
-
-def model_equations(model) -> list[tuple[str, str]]:
-    """[(title, text)] for one model: friction law, first-order system, MAD matrices
-    M, D, K of eq. (1), equilibrium and validity conditions. Items the symbolic model does
-    not provide are left out."""
-    import sympy
-
-    if getattr(model, "kind", "") == "matrices":
-        return matrix_model_equations(model)
-    sm = model.symbolic
-    items = [_law_item(sm.friction_law)]
-    lhs = sympy.Matrix([sympy.Symbol(f"d{s}/dt") for s in sm.states])
-    items.append(("First-order system y' = f(y, p) (algebraic friction force eliminated)",
-                  _pretty(sympy.Eq(lhs, sm.rhs, evaluate=False))))
-    coords = ", ".join(str(c) for c in sm.mad_coords)
-    for name in ("M", "D", "K"):
-        mat = getattr(sm, name, None)
-        if mat is not None:
-            items.append((f"MAD form, matrix {name} (rows/columns {coords}), at the equilibrium", _pretty(mat)))
-    closed = "\n\n".join(f"{k} = {_pretty(v)}" for k, v in (sm.equilibrium or {}).items())
-    if closed and _fits(closed):
-        items.append(("Equilibrium (steady sliding), closed form", closed))
-    elif getattr(sm, "equilibrium_residual", None) is not None:
-        rows = [_pretty(sympy.Eq(r, 0)) for r in list(sm.equilibrium_residual)]
-        note = " (closed form solved by modelgen; printed here as the conditions it satisfies)" if closed else ""
-        items.append(("Equilibrium (steady sliding): conditions" + note, "\n\n".join(rows)))
-    if sm.validity:
-        items.append(("Validity conditions (each must be > 0)",
-                      "\n".join(f"{reason}:  {_short(expr)} > 0" for reason, expr in sm.validity)))
-    items.append(("Stability criterion",
-                  f"{sm.n_finite} finite eigenvalues of det(λ² M + λ D + K) = 0 (eigenvalues of the "
-                  "state matrix A); stable ⇔ max Re(λ) < 0"))
     return items

@@ -22,6 +22,7 @@ Application-level work (identification, refits) and Monte Carlo chunks go throug
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -32,6 +33,7 @@ from . import adequacy, bootstrap, cdf, fuzzy, longrun, sampling
 from ..runtime.executor import Executor, chunks
 from ..runtime.progress import Stages
 from .. import registry
+from ..fe.model import FEModel, is_matrix_model
 from .addons import run_addons
 from .tasks import AppRecord, failed_chunk, fit_chunk, law_of, mc_chunk, prepared_law
 
@@ -174,15 +176,36 @@ class _EvaluatorStep:
 
 
 def _stability_step(name: str, opts: StudyOptions, executor: Executor, stages: Stages):
-    """How the analysis evaluates max Re for a model: its evaluator, or for a matrix (FE)
-    model the FE step (:mod:`modelgen.fe.study`: operating ranges, reduced model and its
-    measured error, stability map)."""
-    model = registry.model(name)
-    if getattr(model, "kind", "") == "matrices":
-        from ..fe.study import FEStability
+    """How the analysis evaluates max Re for model ``name`` (:func:`stability_step`)."""
+    return stability_step(registry.model(name), opts, executor, stages)
 
-        return FEStability(model, opts.fe, seed=opts.seed, executor=executor, log=stages.log, stage=stages.stage)
-    return _EvaluatorStep(name, opts.backend)
+
+@functools.singledispatch
+def stability_step(model, opts: StudyOptions, executor: Executor, stages: Stages):
+    """The step that evaluates max Re for a loaded ``model``: a symbolic model's generated
+    evaluator; a matrix (FE) model registers its own (:func:`_fe_stability_step`)."""
+    return _EvaluatorStep(model.name, opts.backend)
+
+
+@stability_step.register
+def _fe_stability_step(model: FEModel, opts: StudyOptions, executor: Executor, stages: Stages):
+    """The FE step (:mod:`modelgen.fe.study`: operating ranges, reduced model and its
+    measured error, stability map)."""
+    from ..fe.study import FEStability
+
+    return FEStability(model, opts.fe, seed=opts.seed, executor=executor, log=stages.log, stage=stages.stage)
+
+
+@functools.singledispatch
+def prepare_evaluator(model, backend: str) -> None:
+    """Build a symbolic model's evaluator before the study needs it (compile errors surface
+    at load, in the ``models`` stage)."""
+    registry.evaluator(model.name, backend)
+
+
+@prepare_evaluator.register
+def _(model: FEModel, backend: str) -> None:
+    """Nothing to prepare: a matrix model's evaluators are built per set by its FE step."""
 
 
 def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s, step) -> ModelStudy:
@@ -575,9 +598,8 @@ def _load_models(options: StudyOptions, stages: Stages):
         options = replace(options, models=tuple(sources))
         models = {n: registry.model(n) for n in options.models}
         options = check_matrix_options(models, options)
-        for n, m in models.items():
-            if getattr(m, "kind", "") != "matrices":
-                registry.evaluator(n, options.backend)
+        for m in models.values():
+            prepare_evaluator(m, options.backend)
     return options, models, sources
 
 
@@ -587,7 +609,7 @@ def check_matrix_options(models: dict, options: StudyOptions) -> StudyOptions:
     the FE defaults filled in when a matrix model is studied."""
     from ..errors import UserError
 
-    matrix = [n for n, m in models.items() if getattr(m, "kind", "") == "matrices"]
+    matrix = [n for n, m in models.items() if is_matrix_model(m)]
     if matrix:
         from ..fe.study import FEStudyOptions
 
