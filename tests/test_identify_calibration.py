@@ -30,10 +30,13 @@ def _ar1(rng, n, rho, sigma):
     return e
 
 
-def test_sandwich_matches_monte_carlo_for_correlated_heteroscedastic_outputs():
+@pytest.mark.parametrize("noise", [None, {"outputs": 2}], ids=["scores", "noise-autocovariance"])
+def test_sandwich_matches_monte_carlo_for_correlated_heteroscedastic_outputs(noise):
     """Two outputs per sample with noise levels 1 and 5 (correlated between outputs) and
     AR(1) errors in time (rho 0.8): the sandwich's standard errors match the spread of
-    the estimates over replicates; the pooled sigma^2 (J^T J)^-1 is ~3x too small."""
+    the estimates over replicates, with the Newey-West meat of the scores (algebraic
+    least squares) and with the meat from the noise's autocovariance (output error); the
+    pooled sigma^2 (J^T J)^-1 is ~3x too small."""
     rng = np.random.default_rng(3)
     n, reps = 400, 300
     t = np.linspace(0.0, 1.0, n)
@@ -51,7 +54,7 @@ def test_sandwich_matches_monte_carlo_for_correlated_heteroscedastic_outputs():
         y[0::2], y[1::2] = e1, e2                    # true parameters zero
         beta = np.linalg.lstsq(J, y, rcond=None)[0]
         r = y - J @ beta
-        cov, _, _, _ = sandwich(J, r, time_index)
+        cov, _, _, _ = sandwich(J, r, time_index, noise=noise)
         naive = r @ r / (2 * n - 2) * np.linalg.inv(J.T @ J)
         estimates.append(beta)
         se_hac.append(np.sqrt(np.diag(cov)))
@@ -63,6 +66,39 @@ def test_sandwich_matches_monte_carlo_for_correlated_heteroscedastic_outputs():
     assert np.all(np.mean(se_naive, axis=0) / sd < 0.6)
     z = np.array(estimates) / np.array(se_hac)
     assert np.all(np.abs(np.mean(np.abs(z) <= 1.96, axis=0) - 0.95) < coverage_tolerance(reps) + 0.03)
+
+
+def test_noise_meat_ignores_a_repeatable_misfit_where_the_information_is():
+    """The information on theta_1 sits in a short transient (8 samples of 500), and so does a
+    misfit of the model that is the same in every replicate (the law's response to a
+    blurred input step). The estimate scatters around its pseudo-true value by the white
+    noise alone: the meat from the noise's autocovariance gives that (robust scale, the
+    misfit clipped); the Newey-West meat of the scores counts the misfit as noise with the
+    weight J^2 there and rests on those few samples (mean s.e. 1.4x the spread, varying by
+    36 % between replicates; measured)."""
+    rng = np.random.default_rng(7)
+    n, reps = 500, 300
+    t = np.arange(n)
+    J = np.column_stack([np.ones(n), np.where(t >= 250, np.exp(-(t - 250) / 4.0), 0.0)])
+    misfit = np.zeros(n)
+    misfit[250:256] = [4.0, -3.0, 2.5, -2.0, 1.5, -1.0]     # in units of the noise SD
+    star = np.linalg.lstsq(J, misfit, rcond=None)[0]        # the pseudo-true value
+    errors, se_noise, se_scores = [], [], []
+    for _ in range(reps):
+        y = misfit + rng.standard_normal(n)
+        beta = np.linalg.lstsq(J, y, rcond=None)[0]
+        r = y - J @ beta
+        errors.append(beta - star)
+        se_noise.append(np.sqrt(np.diag(sandwich(J, r, noise={"outputs": 1})[0])))
+        se_scores.append(np.sqrt(np.diag(sandwich(J, r)[0])))
+    sd = np.std(np.array(errors), axis=0)
+    se_noise, se_scores = np.array(se_noise), np.array(se_scores)
+    # the SD over 300 replicates: relative s.e. 4 %
+    assert np.all(np.abs(se_noise.mean(axis=0) / sd - 1.0) < 0.12), se_noise.mean(axis=0) / sd
+    assert se_noise[:, 1].std() / se_noise[:, 1].mean() < 0.12
+    assert se_scores[:, 1].mean() / sd[1] > 1.25          # the former meat: too large here
+    z = np.array(errors) / se_noise
+    assert np.all(np.abs(np.mean(np.abs(z) <= 1.96, axis=0) - 0.95) < coverage_tolerance(reps) + 0.01)
 
 
 def test_generator_heals_theta_in_pauses():

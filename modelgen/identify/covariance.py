@@ -22,6 +22,14 @@ and White 1985): each residual is divided by ``√(1 − h_i)``, ``h_i`` its lev
 diagonal of ``J H⁺ Jᵀ``), so unknowns that few samples determine (a free initial state,
 the parameters of a short transient) are not understated.
 
+Output error replaces that meat by one from the *noise* of its residuals
+(:func:`noise_meat`): rows that are several outputs per sample, each output's noise a
+stationary process of its own level (a robust scale) and autocorrelation, correlated
+between outputs, cleaned of the law's localised, repeatable misfit (Huber ψ), prewhitened
+by a VAR(1) when it is not white, Bartlett window with a per-output plug-in bandwidth:
+the information of an output-error fit sits in a few transients, where the scores' own
+estimate is both noisy and inflated by the law's misfit there.
+
 ``H⁺`` is the pseudo-inverse on the well-conditioned directions of the column-normalised
 Jacobian; a singular value below ``rcond`` times the largest marks an exactly degenerate
 direction, reported with the columns that load on it.
@@ -37,7 +45,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["sandwich", "scores", "long_run", "bandwidth"]
+__all__ = ["sandwich", "scores", "long_run", "bandwidth", "noise_meat", "noise_autocovariance", "clean", "HUBER_C"]
 
 
 def scores(J: np.ndarray, r: np.ndarray, time_index=None) -> np.ndarray:
@@ -110,15 +118,158 @@ def long_run(g: np.ndarray, lags: float | None = None, prewhiten: bool = True) -
 MAX_PREWHITEN = 0.97
 
 
-def sandwich(J: np.ndarray, r: np.ndarray, time_index=None, rcond: float = 1e-9, meat=None):
+#: clipping point of the Huber ψ that cleans the residuals of the noise meat (robust scales)
+HUBER_C = 2.5
+
+
+def _robust_scale(x: np.ndarray) -> float:
+    """1.4826 × the median absolute deviation from the median (the SD for normal x)."""
+    if not x.size:
+        return 0.0
+    return float(1.4826 * np.median(np.abs(x - np.median(x))))
+
+
+def clean(E: np.ndarray, valid=None, c: float = HUBER_C) -> np.ndarray:
+    """Residuals ``E`` (T, p) of p outputs, each output cleaned by a Huber ψ on its robust
+    scale and brought to that scale: ``s ψ_c(e/s) / rms(ψ_c(e/s))``, s = 1.4826 MAD of the
+    valid rows (invalid rows 0). The level of the noise is the robust scale; its
+    correlation (in time, between outputs) is that of the clipped series.
+
+    The residual of a fitted law is its noise *plus* what the law misses where the data are
+    hard to follow — the transient after an input step that the smoothed inputs blur, a
+    spike —: localised, a few samples long, and the same in every repetition of the
+    measurement, so not part of the estimate's scatter: they barely move the median
+    absolute deviation (a few per cent of the samples), and clipped they count in the
+    correlations as noise of the output's own level. Consistent for Gaussian noise."""
+    E = np.asarray(E, dtype=np.float64)
+    T, p = E.shape
+    valid = np.ones(T, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+    X = np.zeros((T, p))
+    for o in range(p):
+        x = E[valid, o]
+        s = _robust_scale(x)
+        if not s > 0:
+            s = float(np.sqrt(np.mean(x * x))) if x.size else 0.0
+        if s > 0:
+            y = np.clip(x / s, -c, c)
+            X[valid, o] = s * y / np.sqrt(np.mean(y * y))
+    return X
+
+
+def noise_autocovariance(X: np.ndarray, valid=None, lags=None):
+    """Windowed autocovariances ``C(l)`` (L+1, p, p), ``C(l)[o, q] = w_l cov(x_o,t, x_q,t+l)``,
+    of the cleaned residuals ``X`` (T, p) (:func:`clean`; rows with ``valid``
+    False are missing and 0), and the bandwidth L.
+
+    Biased sample autocovariances over the valid rows, Bartlett weights
+    ``w_l = 1 − l/(L+1)``. Bandwidth: Andrews' (1991) AR(1) plug-in per output from the
+    lag-1 autocorrelation of that output's series,
+    ``L_o = 1.1447 (α_o T)^{1/3}``, ``α_o = 4ρ_o² / ((1 − ρ_o)² (1 + ρ_o)²)``; the window is
+    the largest ``L_o`` (one window for every output keeps the covariance positive
+    semi-definite: the biased sample autocovariance sequence is, and so is its product with
+    the Bartlett window). ``lags`` overrides L."""
+    X = np.asarray(X, dtype=np.float64)
+    T, p = X.shape
+    valid = np.ones(T, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+    n = max(int(np.count_nonzero(valid)), 1)
+    factor = 1.0 / n
+    if lags is None:
+        L = 0.0
+        both = valid[:-1] & valid[1:]
+        for o in range(p):
+            a, b = X[:-1, o][both], X[1:, o][both]
+            den = float(np.sqrt((a @ a) * (b @ b)))
+            rho = float(np.clip(a @ b / den, -0.97, 0.97)) if den > 0 else 0.0
+            alpha = 4.0 * rho * rho / ((1.0 - rho) ** 2 * (1.0 + rho) ** 2)
+            L = max(L, 1.1447 * (alpha * n) ** (1.0 / 3.0))
+        L = float(min(L, T / 2.0))
+    else:
+        L = float(lags)
+    nl = int(np.floor(L))
+    C = np.empty((nl + 1, p, p))
+    for lag in range(nl + 1):
+        C[lag] = (1.0 - lag / (L + 1.0)) * factor * (X[:T - lag].T @ X[lag:])
+    return C, L
+
+
+def _persistent(X: np.ndarray, both: np.ndarray) -> bool:
+    """Some output's lag-1 autocorrelation (over the pairs ``both``) outside ±2/√n, the band
+    of white noise: only then is the VAR(1) prewhitening worth its variance."""
+    n = int(np.count_nonzero(both))
+    a, b = X[:-1][both], X[1:][both]
+    den = np.sqrt(np.sum(a * a, axis=0) * np.sum(b * b, axis=0))
+    rho = np.where(den > 0, np.sum(a * b, axis=0) / np.where(den > 0, den, 1.0), 0.0)
+    return bool(np.any(np.abs(rho) > 2.0 / np.sqrt(max(n, 1))))
+
+
+def noise_meat(J: np.ndarray, r: np.ndarray, outputs: int, valid=None, lags=None, n_params=None,
+               prewhiten: bool = True):
+    """The covariance of the score ``Jᵀe`` (k, k) for residual rows ``r`` (m,) that are
+    ``outputs`` outputs per sample, sample-major (row ``t·p + o``), when the noise ``e`` is a
+    stationary process per output (its own level and autocorrelation, correlated between
+    outputs) that does not depend on the unknowns.
+
+    The residuals are cleaned (:func:`clean`) and, when some output's lag-1 autocorrelation
+    is outside the ±2/√n band of white noise, prewhitened by a VAR(1) fitted to them,
+    ``e_t = A e_{t−1} + u_t`` (singular values of A capped at :data:`MAX_PREWHITEN`); the
+    score is then ``Σ_t J_tᵀ e_t = Σ_s K_sᵀ u_s`` with ``K_s = J_s + Aᵀ K_{s+1}`` (J_s (p, k)
+    the rows of sample s), and
+
+        S = Σ_{|l| ≤ L} Σ_s K_sᵀ C_u(l) K_{s+l}
+
+    with the windowed autocovariances ``C_u`` of the innovations
+    (:func:`noise_autocovariance`), times the degrees-of-freedom factor m / (m − k)
+    (``n_params`` k, default the columns of J).
+
+    Against the Newey–West estimate of the scores (:func:`long_run`) every sample informs
+    the noise level, not only those where J is large. When the information on a parameter
+    sits in a few transients (a law's response to a step, a heating phase) the scores'
+    own estimate rests on those few samples — standard errors varying by 15–25 % between
+    noise realisations, z wider than normal — and a misfit of the law at those same
+    samples counts there as noise with weight J² — standard errors too large.
+    Returns ``(S, L)``."""
+    J = np.asarray(J, dtype=np.float64)
+    r = np.asarray(r, dtype=np.float64)
+    m, k = J.shape
+    p = int(outputs)
+    T = m // p
+    valid = np.ones(T, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+    X = clean(r[:T * p].reshape(T, p), valid)
+    K = np.where(valid[:, None, None], J[:T * p].reshape(T, p, k), 0.0)
+    both = valid[:-1] & valid[1:]
+    if prewhiten and np.count_nonzero(both) > 4 * p + 4 and _persistent(X, both):
+        A = np.linalg.lstsq(X[:-1][both], X[1:][both], rcond=None)[0].T
+        U_, sv, Vt = np.linalg.svd(A)
+        A = (U_ * np.minimum(sv, MAX_PREWHITEN)) @ Vt
+        U = X.copy()
+        U[1:] = np.where(both[:, None], X[1:] - X[:-1] @ A.T, 0.0)
+        U[~valid] = 0.0
+        for t in range(T - 2, -1, -1):
+            K[t] += A.T @ K[t + 1]
+        X = U
+    C, L = noise_autocovariance(X, valid, lags=lags)
+    S = np.einsum("toa,oq,tqb->ab", K, C[0], K)
+    for lag in range(1, C.shape[0]):
+        G = np.einsum("toa,oq,tqb->ab", K[:T - lag], C[lag], K[lag:])
+        S += G + G.T
+    kk = k if n_params is None else int(n_params)
+    n = int(np.count_nonzero(valid)) * p
+    S *= n / max(n - kk, 1)
+    return S, L
+
+
+def sandwich(J: np.ndarray, r: np.ndarray, time_index=None, rcond: float = 1e-9, meat=None, noise=None):
     """Covariance of the unknowns at a least-squares solution.
 
     J (m, k), r (m,); ``time_index`` (m,) the sample each row belongs to (rows of one sample,
     e.g. several outputs, form one score). ``meat`` (k, k): the covariance of the score
     ``Jᵀr`` when it is known another way (equation error: the sensor noise propagated
     through the smoothers, :mod:`.noise`); default the Newey–West estimate from the
-    residuals. Returns ``(cov (k, k), condition, degenerate, info)``: ``degenerate`` the
-    set of column indices loading on directions with singular value < rcond * largest;
+    residuals. ``noise``: {"outputs": p, "valid": (T,) bool or None} for residual rows that
+    are p outputs per sample, sample-major (output error): the meat from the noise's
+    autocovariance, :func:`noise_meat`, instead. Returns
+    ``(cov (k, k), condition, degenerate, info)``: ``degenerate`` the set of column
+    indices loading on directions with singular value < rcond * largest;
     ``info`` {"bandwidth", "n_scores"}.
     """
     J = np.asarray(J, dtype=np.float64)
@@ -132,7 +283,10 @@ def sandwich(J: np.ndarray, r: np.ndarray, time_index=None, rcond: float = 1e-9,
     degenerate = set()
     for i in np.nonzero(~good)[0]:
         degenerate |= set(np.nonzero(np.abs(Vt[i]) > 0.1)[0].tolist())
-    if meat is None:
+    if meat is None and noise is not None:
+        S, L = noise_meat(Jn, r, noise["outputs"], noise.get("valid"), n_params=int(np.count_nonzero(good)))
+        n_scores = int(r.size // noise["outputs"])
+    elif meat is None:
         # HC2: residuals divided by sqrt(1 - leverage), so unknowns fixed by few samples
         # (an initial state, a short transient) are not understated
         leverage = np.sum(U[:, good] ** 2, axis=1)

@@ -103,13 +103,15 @@ def correlation_time(e: np.ndarray) -> float:
     return float(max(1.0, 1.0 + 2.0 * np.sum(rho[1:stop])))
 
 
-def covariance(J: np.ndarray, r: np.ndarray, rcond: float = 1e-9, time_index=None):
+def covariance(J: np.ndarray, r: np.ndarray, rcond: float = 1e-9, time_index=None, noise=None):
     """Covariance of θ at a least-squares solution and its degenerate directions: the
     sandwich with a Newey–West meat (:func:`modelgen.identify.covariance.sandwich`).
 
     ``time_index`` (m,): the sample of each residual row (rows of one sample form one score);
-    None: every row its own sample. Returns ``(cov (k, k), condition, degenerate: set of
+    None: every row its own sample. ``noise``: the residual rows' noise layout for the meat
+    from the noise's autocovariance (output error, :func:`~.covariance.noise_meat`).
+    Returns ``(cov (k, k), condition, degenerate: set of
     column indices loading on directions with singular value < rcond * largest)``.
     """
-    cov, condition, degenerate, _ = sandwich(J, r, time_index, rcond)
+    cov, condition, degenerate, _ = sandwich(J, r, time_index, rcond, noise=noise)
     return cov, condition, degenerate

@@ -17,7 +17,8 @@ transformed parameters: ``p = sign * exp(θ)`` for parameters whose law file dec
 (``sign = "positive"`` or ``"negative"``), ``p = θ`` otherwise (a parameter without a declared
 sign may change sign, e.g. a rate-and-state ``b`` of a velocity-strengthening surface);
 ``fixed`` parameters stay at their defaults. The covariance
-is the Gauss–Newton one mapped to the parameters' units. A parameter in an exactly
+is the sandwich of :mod:`.covariance` (output error: the meat from the noise of each
+output, :func:`.covariance.noise_meat`) mapped to the parameters' units. A parameter in an exactly
 degenerate direction of the Jacobian, or with a standard error above ``max_rel_se`` times
 its value, is NaN and the application ``non-identifiable`` with the reason.
 """
@@ -111,7 +112,8 @@ class _LeastSquares(Estimator):
             self.status_, self.reason_ = "failed", f"least squares: {solution.message}"
             return False
         cov_theta, condition, degenerate = gauss_newton.covariance(
-            solution.J, solution.r, opts.rcond, time_index=self._time_index(solution.r))
+            solution.J, solution.r, opts.rcond, time_index=self._time_index(solution.r),
+            noise=self._noise_layout(solution.r))
         k = len(free)
         cov_theta = cov_theta[:k, :k]
         degenerate = {i for i in degenerate if i < k}
@@ -147,6 +149,10 @@ class _LeastSquares(Estimator):
 
     def _time_index(self, r):
         """The sample of each residual row (None: one row per sample)."""
+        return None
+
+    def _noise_layout(self, r):
+        """The residual rows' layout for the noise meat (None: Newey–West of the scores)."""
         return None
 
     def _extra0(self) -> np.ndarray:
@@ -440,6 +446,11 @@ class OutputError(_LeastSquares):
 
     def _time_index(self, r):
         return np.arange(r.size) // len(self.law.outputs)
+
+    def _noise_layout(self, r):
+        """Outputs per sample and the samples where every output is present: the meat of the
+        covariance is the noise's autocovariance per output (:func:`.covariance.noise_meat`)."""
+        return {"outputs": len(self.law.outputs), "valid": self.present_}
 
     def simulate(self, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """States (n_x, n_nodes) and outputs (n_out, n_nodes) on the comparison grid."""
