@@ -122,24 +122,42 @@ MAX_PREWHITEN = 0.97
 HUBER_C = 2.5
 
 
-def _robust_scale(x: np.ndarray) -> float:
-    """1.4826 × the median absolute deviation from the median (the SD for normal x)."""
-    if not x.size:
+def _robust_scale(x: np.ndarray, limit: int = 2000) -> float:
+    """Rousseeuw and Croux's (1993) Qn: 2.2219 × the h(h−1)/2-th smallest pairwise distance
+    |x_i − x_j|, h = ⌊n/2⌋ + 1, with its small-sample factor — the SD for normal x, 50 %
+    breakdown like the median absolute deviation but 82 % efficient (its relative
+    standard error over 500 samples 3.5 %, the MAD's 5.2 %). More than ``limit`` samples:
+    an evenly strided subset of ``limit``."""
+    x = np.asarray(x, dtype=np.float64)
+    x = x[np.isfinite(x)]
+    if x.size > limit:
+        x = x[np.linspace(0, x.size - 1, limit).astype(np.int64)]
+    n = x.size
+    if n < 2:
         return 0.0
-    return float(1.4826 * np.median(np.abs(x - np.median(x))))
+    i, j = np.triu_indices(n, 1)
+    d = np.abs(x[i] - x[j])
+    h = n // 2 + 1
+    k = min(h * (h - 1) // 2, d.size) - 1
+    q = float(np.partition(d, k)[k])
+    if n <= 9:
+        factor = (0.399, 0.994, 0.512, 0.844, 0.611, 0.857, 0.669, 0.872)[n - 2]
+    else:
+        factor = n / (n + 1.4) if n % 2 else n / (n + 3.8)
+    return 2.2219 * factor * q
 
 
 def clean(E: np.ndarray, valid=None, c: float = HUBER_C) -> np.ndarray:
     """Residuals ``E`` (T, p) of p outputs, each output cleaned by a Huber ψ on its robust
-    scale and brought to that scale: ``s ψ_c(e/s) / rms(ψ_c(e/s))``, s = 1.4826 MAD of the
-    valid rows (invalid rows 0). The level of the noise is the robust scale; its
+    scale and brought to that scale: ``s ψ_c(e/s) / rms(ψ_c(e/s))``, s the Qn scale of the
+    valid rows (:func:`_robust_scale`; invalid rows 0). The level of the noise is the robust scale; its
     correlation (in time, between outputs) is that of the clipped series.
 
     The residual of a fitted law is its noise *plus* what the law misses where the data are
     hard to follow — the transient after an input step that the smoothed inputs blur, a
     spike —: localised, a few samples long, and the same in every repetition of the
-    measurement, so not part of the estimate's scatter: they barely move the median
-    absolute deviation (a few per cent of the samples), and clipped they count in the
+    measurement, so not part of the estimate's scatter: they barely move a scale of 50 %
+    breakdown (a few per cent of the samples), and clipped they count in the
     correlations as noise of the output's own level. Consistent for Gaussian noise."""
     E = np.asarray(E, dtype=np.float64)
     T, p = E.shape
@@ -194,7 +212,7 @@ def noise_autocovariance(X: np.ndarray, valid=None, lags=None):
 
 def _persistent(X: np.ndarray, both: np.ndarray) -> bool:
     """Some output's lag-1 autocorrelation (over the pairs ``both``) outside ±2/√n, the band
-    of white noise: only then is the VAR(1) prewhitening worth its variance."""
+    of white noise: only then are lags and the VAR(1) prewhitening worth their variance."""
     n = int(np.count_nonzero(both))
     a, b = X[:-1][both], X[1:][both]
     den = np.sqrt(np.sum(a * a, axis=0) * np.sum(b * b, axis=0))
@@ -209,8 +227,9 @@ def noise_meat(J: np.ndarray, r: np.ndarray, outputs: int, valid=None, lags=None
     stationary process per output (its own level and autocorrelation, correlated between
     outputs) that does not depend on the unknowns.
 
-    The residuals are cleaned (:func:`clean`) and, when some output's lag-1 autocorrelation
-    is outside the ±2/√n band of white noise, prewhitened by a VAR(1) fitted to them,
+    The residuals are cleaned (:func:`clean`). When no output's lag-1 autocorrelation is
+    outside the ±2/√n band of white noise the noise is taken as white (no lags: their
+    estimates would only add variance); otherwise it is prewhitened by a VAR(1) fitted to it,
     ``e_t = A e_{t−1} + u_t`` (singular values of A capped at :data:`MAX_PREWHITEN`); the
     score is then ``Σ_t J_tᵀ e_t = Σ_s K_sᵀ u_s`` with ``K_s = J_s + Aᵀ K_{s+1}`` (J_s (p, k)
     the rows of sample s), and
@@ -237,7 +256,10 @@ def noise_meat(J: np.ndarray, r: np.ndarray, outputs: int, valid=None, lags=None
     X = clean(r[:T * p].reshape(T, p), valid)
     K = np.where(valid[:, None, None], J[:T * p].reshape(T, p, k), 0.0)
     both = valid[:-1] & valid[1:]
-    if prewhiten and np.count_nonzero(both) > 4 * p + 4 and _persistent(X, both):
+    persistent = _persistent(X, both)
+    if lags is None and not persistent:
+        lags = 0.0
+    if prewhiten and np.count_nonzero(both) > 4 * p + 4 and persistent:
         A = np.linalg.lstsq(X[:-1][both], X[1:][both], rcond=None)[0].T
         U_, sv, Vt = np.linalg.svd(A)
         A = (U_ * np.minimum(sv, MAX_PREWHITEN)) @ Vt
