@@ -1,6 +1,6 @@
 """The one covariance of every least-squares estimate: a sandwich with a HAC meat.
 
-Every strategy (equation error, nonlinear least squares, output error, the joint fit of
+Every strategy (equation error, algebraic least squares, output error, the joint fit of
 shared parameters) ends at a least-squares solution with residuals ``r`` (m,) and their
 Jacobian ``J`` (m, k) with respect to the unknowns. The residuals are neither independent
 (smoothed or densely sampled signals, a law that misses slow dynamics) nor of one level

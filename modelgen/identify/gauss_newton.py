@@ -7,8 +7,9 @@ depend on the parameters' units); a step that lowers the cost is taken and λ sh
 otherwise λ grows. Bounds are enforced by projecting each trial point into the box.
 
 The covariance of ``theta`` is the sandwich ``H⁺ S H⁺`` with a Newey–West estimate of the
-scores' long-run covariance (:mod:`.covariance`; residuals of smoothed or densely sampled
-signals are neither independent nor of one level). Identifiability is read off the
+scores' long-run covariance, or for output error the score's covariance from the noise of
+each output (:mod:`.covariance`; residuals of smoothed or densely sampled signals are
+neither independent nor of one level). Identifiability is read off the
 column-normalised Jacobian: a singular value below ``rcond`` times the largest marks an
 exactly degenerate direction and the parameters that load on it.
 """
