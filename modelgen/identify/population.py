@@ -34,7 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Population", "Posteriors", "fit_population", "posteriors", "pool"]
+__all__ = ["Population", "Posteriors", "fit_population", "posteriors", "pool", "replicate_populations",
+           "share_given_data", "with_accuracy_floor"]
 
 #: relative floor on the population variance of a component (keeps S invertible when the
 #: estimates explain the whole spread)
@@ -175,14 +176,15 @@ def _marginal_log_likelihood(y, Cz, obs, mean, cov) -> float:
 
 
 def fit_population(estimates, covariances, names=None, log=None, max_iter: int = 2000,
-                   tol: float = 1e-7) -> Population:
+                   tol: float = 1e-7, start: tuple | None = None) -> Population:
     """Population mean and covariance (transformed space) by EM on the random-effects model.
 
     ``estimates`` (n, p): NaN where an application does not determine a component;
     ``covariances`` (n, p, p) of the estimates (natural units; NaN rows/columns where not
     determined); ``log`` (p,) bool: components modelled in logarithms (default: those
-    positive in every application that estimates them). Raises ValueError when fewer than
-    two applications determine some component.
+    positive in every application that estimates them). ``start``: (mean, cov) to start
+    the EM from (a fit of similar data, e.g. the full set for a resample). Raises ValueError
+    when fewer than two applications determine some component.
     """
     x = np.atleast_2d(np.asarray(estimates, dtype=np.float64))
     n, p = x.shape
@@ -204,6 +206,8 @@ def fit_population(estimates, covariances, names=None, log=None, max_iter: int =
     scale = np.maximum(var0, 1e-300)
     cov = np.diag(np.maximum(var0, _VARIANCE_FLOOR * np.maximum(mean ** 2, 1.0)))
     floor = _VARIANCE_FLOOR * np.maximum(scale, np.maximum(mean ** 2, 1.0) * 1e-6)
+    if start is not None:
+        mean, cov = np.array(start[0], dtype=np.float64), np.array(start[1], dtype=np.float64)
     step = _EMStep(A, b, floor)
     converged, it = False, 0
     loglik = _marginal_log_likelihood(y, Cz, obs, mean, cov)
@@ -267,3 +271,85 @@ def pool(estimates, covariances, names=None, log=None, usable=None):
     pop = fit_population(x[keep], C[keep], names, log)
     post = posteriors(pop, np.where(keep[:, None], x, np.nan), np.where(keep[:, None, None], C, np.nan))
     return pop, post
+
+
+def with_accuracy_floor(estimates, covariances, relative: float) -> np.ndarray:
+    """Covariances (n, p, p) with ``(relative * scale_j)^2`` added to the variance of every
+    component ``j`` an application estimates, ``scale_j`` the median |estimate| of ``j``
+    over the applications: no estimate is taken to be more accurate than that share of the
+    component's typical size. Adds variance only (never information); NaN stays NaN.
+
+    Why: a least-squares covariance describes white measurement noise. Where the data fix
+    one combination of the parameters almost exactly (an equation-error regression's
+    steady-state direction: relative standard error ~3e-7), the systematic errors it does
+    not describe (derivative filtering, sensor dynamics) dominate by orders of magnitude;
+    a population prior cannot correct a direction the application's own likelihood pins
+    down, and the posterior is then over-confident (docs/identification.md)."""
+    x = np.atleast_2d(np.asarray(estimates, dtype=np.float64))
+    C = np.array(covariances, dtype=np.float64, copy=True)
+    if not relative:
+        return C
+    with np.errstate(invalid="ignore"):
+        scale = np.array([np.median(np.abs(col[np.isfinite(col)])) if np.isfinite(col).any() else 0.0
+                          for col in x.T])
+    add = np.where(np.isfinite(x), (float(relative) * scale[None, :]) ** 2, 0.0)
+    idx = np.arange(x.shape[1])
+    C[:, idx, idx] = C[:, idx, idx] + add
+    return C
+
+
+def replicate_populations(estimates, covariances, population: Population, n_replicates: int = 20,
+                          seed=0) -> list[Population]:
+    """The population's own uncertainty: ``population`` refitted on ``n_replicates``
+    resamples of the applications (with replacement; EM started at ``population``).
+    A resample on which some component is determined by fewer than two applications is
+    skipped (the list may be shorter). ``seed``: int or tuple of ints."""
+    x = np.atleast_2d(np.asarray(estimates, dtype=np.float64))
+    C = np.asarray(covariances, dtype=np.float64)
+    words = [int(w) for w in np.atleast_1d(seed)]
+    rng = np.random.default_rng(np.random.SeedSequence(words + [0x5EED]))
+    out = []
+    for _ in range(int(n_replicates)):
+        rows = rng.integers(0, x.shape[0], x.shape[0])
+        try:
+            out.append(fit_population(x[rows], C[rows], population.names, population.log,
+                                      start=(population.mean, population.cov)))
+        except (ValueError, np.linalg.LinAlgError):
+            continue
+    return out
+
+
+def share_given_data(p, draws: int | None = None) -> dict:
+    """The share of applications with an event (e.g. stable) given every application's data.
+
+    ``p`` (n, B): P(event of application i | its data, population replicate b) — B
+    replicates of the population (:func:`replicate_populations`; B = 1: the population
+    taken as known); NaN where a replicate gives none (replaced by the application's mean
+    over the others). ``draws``: when each ``p`` is the share of that many Monte Carlo draws,
+    the sampling noise of the draws is removed from the variances (None: ``p`` exact).
+
+    Returns ``expected`` = mean over applications of the posterior predictive
+    ``p_i = mean_b p_ib`` and the standard deviation of the realised share around it,
+    ``sd = sqrt(within + population)``: ``within = E_b[sum_i p_ib (1 - p_ib)] / n^2`` (each
+    application's outcome uncertain given its posterior, independent given the population)
+    and ``population = Var_b(mean_i p_ib)`` (one population for all: its uncertainty moves
+    every application together); each component also as an sd, and ``p`` (n,)."""
+    p = np.atleast_2d(np.asarray(p, dtype=np.float64))
+    n, B = p.shape
+    with np.errstate(invalid="ignore"):
+        row = np.nanmean(np.where(np.isfinite(p), p, np.nan), axis=1) if n else np.zeros(0)
+    p = np.where(np.isfinite(p), p, row[:, None])
+    bern = np.sum(p * (1.0 - p), axis=0)                       # (B,)
+    k = float(draws) if draws else None
+    if k and k > 1:
+        bern = bern * k / (k - 1.0)
+    within = float(np.mean(bern)) / n ** 2
+    between = 0.0
+    if B > 1:
+        between = float(np.var(p.mean(axis=0), ddof=1))
+        if k:
+            between -= within / k                              # the draws' own noise in each replicate
+        between = max(between, 0.0)
+    return {"expected": float(np.mean(row)), "sd": float(np.sqrt(within + between)),
+            "sd_within": float(np.sqrt(within)), "sd_population": float(np.sqrt(between)), "p": row,
+            "n_replicates": int(B)}

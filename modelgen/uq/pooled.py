@@ -20,10 +20,21 @@ from __future__ import annotations
 
 import numpy as np
 
+#: relative accuracy floor of every application's estimate (``with_accuracy_floor``):
+#: chosen on seeds 0-9 of benchmarks/bench_pooling.py, reported on seeds 100-109
+ACCURACY_FLOOR = 0.002
+#: resamples of the applications for the population's own uncertainty
+N_REPLICATES = 20
+#: fewest posterior draws per application and population replicate
+MIN_DRAWS_PER_REPLICATE = 50
+
 METHOD = ("random-effects model of the per-application parameters (log where positive): population mean and "
-          "covariance by EM on every application's estimate with its own covariance (undetermined parameters "
-          "integrated out); each application's posterior = precision-weighted combination of its estimate and "
-          "the population; P(stable | data) per application from draws of its posterior")
+          "covariance by EM on every application's estimate with its own covariance (an accuracy floor of "
+          f"{100 * ACCURACY_FLOOR:g} % of each component's typical size added; undetermined parameters "
+          "integrated out), refitted on resamples of the applications for its own uncertainty; each "
+          "application's posterior = precision-weighted "
+          "combination of its estimate and the population; P(stable | data) per application from draws of its "
+          "posterior under every population replicate (posterior predictive)")
 
 
 #: a population is only fitted when at least this many, and this share, of the entering
@@ -87,6 +98,34 @@ def _mapped_covariance(to_params, mean, cov):
     return np.einsum("npk,nkl,nql->npq", J, cov, J)
 
 
+def _population_posteriors(x, C, enter, pooled, labels, log):
+    """The population of the ``pooled`` components (accuracy floor added to every entering
+    application's covariance), its replicates on resamples of the applications, and every
+    application's posterior under each: (population, replicates, posteriors, (mean (n, d),
+    cov (n, d, d)) in the pooled space's natural units, [(mean, cov)] per replicate)."""
+    from ..identify.population import fit_population, posteriors, replicate_populations, with_accuracy_floor
+
+    j = np.flatnonzero(pooled)
+    n = x.shape[0]
+    xj = np.where(enter[:, None], x[:, j], np.nan)
+    Cj = np.where(enter[:, None, None], C[:, j][:, :, j], np.nan)
+    Cj[enter] = with_accuracy_floor(xj[enter], Cj[enter], ACCURACY_FLOOR)
+    pop = fit_population(xj[enter], Cj[enter], [labels[k] for k in j], None if log is None else log[j])
+    replicas = replicate_populations(xj[enter], Cj[enter], pop, N_REPLICATES, seed=0)
+
+    def full(population):
+        post = posteriors(population, xj, Cj)
+        point, pcov = post.natural(population.log)        # in the pooled space
+        mean = np.where(enter[:, None], x, np.nan)
+        mean[:, j] = point
+        cov = np.zeros(C.shape)
+        cov[np.ix_(np.arange(n), j, j)] = pcov
+        return post, (mean, cov)
+
+    post, own = full(pop)
+    return pop, replicas, post, own, [full(r)[1] for r in replicas]
+
+
 def pool_records(records: list, names: tuple, library=None) -> dict:
     """Fit the population of one model's applications and attach every posterior.
 
@@ -99,8 +138,6 @@ def pool_records(records: list, names: tuple, library=None) -> dict:
     population is fitted in coefficient space, where the likelihood is exactly Gaussian and
     a direction one application does not determine has zero information instead of a
     parameter flagged NaN. Returns ``results.MODEL.pooling`` without the probabilities."""
-    from ..identify.population import fit_population, posteriors
-
     names = tuple(names)
     n_nonid = sum(r.status == "non-identifiable" for r in records)
     base = {"n_non_identifiable": int(n_nonid), "method": METHOD}
@@ -125,19 +162,12 @@ def pool_records(records: list, names: tuple, library=None) -> dict:
         pooled = np.sum(np.isfinite(x) & np.isfinite(var) & (var > 0), axis=0) >= 2
     if not pooled.any():
         return {"available": False, "reason": "fewer than two applications determine any parameter", **base}
-    j = np.flatnonzero(pooled)
     try:
-        pop = fit_population(x[enter][:, j], C[enter][:, j][:, :, j], [labels[k] for k in j],
-                             None if log is None else log[j])
+        pop, replicas, post, (full, full_cov), rep = _population_posteriors(x, C, enter, pooled, labels, log)
     except (ValueError, np.linalg.LinAlgError) as exc:
         return {"available": False, "reason": f"population not estimable: {exc}", **base}
-    post = posteriors(pop, np.where(enter[:, None], x[:, j], np.nan),
-                      np.where(enter[:, None, None], C[:, j][:, :, j], np.nan))
-    point, pcov = post.natural(pop.log)                # in the pooled space
-    full = np.where(enter[:, None], x, np.nan)
-    full[:, j] = point
-    full_cov = np.zeros(C.shape)
-    full_cov[np.ix_(np.arange(len(records)), j, j)] = pcov
+    rep_mean = np.stack([m for m, _ in rep], axis=1) if rep else None          # (n, B, d)
+    rep_cov = np.stack([c for _, c in rep], axis=1) if rep else None           # (n, B, d, d)
     if space == "coefficients":
         to_params = coefficient_map(library)
         with np.errstate(all="ignore"):
@@ -152,6 +182,8 @@ def pool_records(records: list, names: tuple, library=None) -> dict:
             continue
         rec.posterior = {"space": space, "mean": full[i], "cov": full_cov[i], "params": theta[i],
                          "params_cov": theta_cov[i]}
+        if rep_mean is not None and np.all(np.isfinite(rep_mean[i])) and np.all(np.isfinite(rep_cov[i])):
+            rec.posterior["replicates"] = {"mean": rep_mean[i], "cov": rep_cov[i]}
         if rec.status == "non-identifiable":
             missing = tuple(k for k in names if not np.isfinite(rec.params.get(k, np.nan)))
             rec.borrowed = missing or ("none",)
@@ -168,6 +200,7 @@ def pool_records(records: list, names: tuple, library=None) -> dict:
         "n_left_out": int(sum(r.status == "non-identifiable" and not r.borrowed for r in records)),
         "iterations": int(pop.iterations), "converged": bool(pop.converged),
         "log_likelihood": float(pop.log_likelihood),
+        "accuracy_floor": ACCURACY_FLOOR, "n_population_replicates": len(replicas),
     }
     usable = np.array([r.posterior is not None for r in records])
     if usable.any():
@@ -199,42 +232,62 @@ def posterior_arrays(ms) -> tuple[np.ndarray, np.ndarray]:
     return mean, cov
 
 
+def draws_per_replicate(n_draws: int, n_replicates: int) -> int:
+    """Posterior draws per application and population replicate: ``n_draws`` spread over
+    the replicates, at least :data:`MIN_DRAWS_PER_REPLICATE`."""
+    return max(MIN_DRAWS_PER_REPLICATE, int(np.ceil(int(n_draws) / max(int(n_replicates), 1))))
+
+
 def _draw_parameters(ms, n_draws: int, seed, library):
-    """Posterior draws of the parameters (n, D, p) in tribometer units (NaN rows where no
-    posterior) and the draws outside the sign pattern of the population (n, D) bool."""
+    """Posterior draws of the parameters (n, B, k, p) in tribometer units (NaN rows where no
+    posterior): ``k`` draws of the application's posterior under each of ``B`` population
+    replicates (B = 1, the fitted population, when the pooling has no replicates); the
+    draws outside the sign pattern of the population (n, B, k) bool; the applications with
+    a posterior (n,) bool."""
     from . import propagation
 
     n, p = len(ms.records), len(ms.parameter_names)
-    out = np.full((n, int(n_draws), p), np.nan)
     has = np.array([r.posterior is not None and np.isfinite(v) for r, v in zip(ms.records, ms.nominal)])
-    if not has.any():
-        return out, np.zeros((n, int(n_draws)), dtype=bool), has
     recs = [r for r, h in zip(ms.records, has) if h]
+    B = min((len(r.posterior["replicates"]["mean"]) if "replicates" in r.posterior else 1) for r in recs) \
+        if recs else 1
+    k = draws_per_replicate(n_draws, B) if B > 1 else max(int(n_draws), 1)
+    out = np.full((n, B, k, p), np.nan)
+    if not has.any():
+        return out, np.zeros((n, B, k), dtype=bool), has
     space = recs[0].posterior["space"]
-    mean = np.array([r.posterior["mean"] for r in recs])
-    cov = np.array([r.posterior["cov"] for r in recs])
+    if B > 1:
+        mean = np.concatenate([r.posterior["replicates"]["mean"][:B] for r in recs])       # (m B, d)
+        cov = np.concatenate([r.posterior["replicates"]["cov"][:B] for r in recs])
+    else:
+        mean = np.array([r.posterior["mean"] for r in recs])
+        cov = np.array([r.posterior["cov"] for r in recs])
     if space == "coefficients":
-        z = propagation.draw(mean, cov, n_draws, seed)
+        z = propagation.draw(mean, cov, k, seed)
         with np.errstate(all="ignore"):
-            out[has] = coefficient_map(library)(z)
+            X = coefficient_map(library)(z)
     else:
         positive = np.all(mean > 0, axis=0)
-        out[has] = propagation.draw(mean, cov, n_draws, seed, log_mask=positive)
+        X = propagation.draw(mean, cov, k, seed, log_mask=positive)
+    out[has] = X.reshape(len(recs), B, k, p)
     points = np.array([r.posterior["params"] for r in recs])
     sign = np.sign(np.median(points, axis=0))
     with np.errstate(invalid="ignore"):
-        outside = np.any(~np.isfinite(out) | (np.sign(out) != sign[None, None, :]) & (sign != 0)[None, None, :],
-                         axis=2)
+        outside = np.any(~np.isfinite(out) | (np.sign(out) != sign) & (sign != 0), axis=3)
     outside[~has] = False
     return out, outside, has
 
 
 def stability_probabilities(ms, s: np.ndarray, backend: str, seed, n_draws: int) -> tuple[dict, dict]:
-    """``P(stable | data)`` per application from ``n_draws`` seeded draws of its posterior
-    and their mean over the usable applications; draws whose parameters leave the sign
-    pattern of the population (a rate that no longer relaxes) are left out and counted.
+    """``P(stable | data)`` per application from seeded draws of its posterior under every
+    population replicate (the posterior predictive: the population's own uncertainty
+    integrated out) and their mean over the usable applications with its standard
+    deviation (:func:`~modelgen.identify.population.share_given_data`); draws whose
+    parameters leave the sign pattern of the population (a rate that no longer relaxes)
+    are left out and counted.
 
     Returns (entries added to ``results.MODEL.pooling``, applications.csv columns)."""
+    from ..identify.population import share_given_data
     from .checks import _max_real_model_units, _unit_factors
     from .tasks import prepared_law
 
@@ -243,32 +296,45 @@ def stability_probabilities(ms, s: np.ndarray, backend: str, seed, n_draws: int)
     X, outside, has = _draw_parameters(ms, n_draws, seed, library)
     if not has.any():
         return {}, {}
+    n, B, k, p = X.shape
     factors = _unit_factors(ms, np.where(np.isfinite(s), s, 1.0))
-    Xm = X * factors[:, None, :]
-    keep = has[:, None] & ~outside
+    Xm = X * factors[:, None, None, :]
+    keep = has[:, None, None] & ~outside
     values = np.full(outside.shape, np.nan)
     if keep.any():
         values[keep] = _max_real_model_units(ms, backend)(Xm[keep])
     finite = np.isfinite(values)
     with np.errstate(invalid="ignore"):
-        p_i = np.where(finite.sum(axis=1) > 0, np.sum(finite & (values < 0), axis=1) / finite.sum(axis=1), np.nan)
+        p_ib = np.where(finite.sum(axis=2) > 0, np.sum(finite & (values < 0), axis=2) / finite.sum(axis=2), np.nan)
     # an application without a posterior (no covariance) keeps its 0/1 verdict
-    verdict = np.where(np.isfinite(p_i), p_i, (ms.nominal < 0).astype(np.float64))
-    verdict = np.where(usable, verdict, np.nan)
+    fixed = (ms.nominal < 0).astype(np.float64)
+    none = ~np.isfinite(p_ib).any(axis=1)
+    p_ib[none] = fixed[none, None]
+    share = share_given_data(p_ib[usable], draws=k) if usable.any() else None
+    verdict = np.full(n, np.nan)
+    if share is not None:
+        verdict[usable] = share["p"]
     borrowed = np.array([bool(r.borrowed) for r in ms.records])
+    nan = float("nan")
     entry = {"p_stable": {
-        "expected": float(np.nanmean(verdict[usable])) if usable.any() else float("nan"),
-        # sd of the realised share of stable applications given every application's data
-        # (independent applications): sqrt(sum p_i (1 - p_i)) / n
-        "sd": float(np.sqrt(np.nansum(verdict[usable] * (1 - verdict[usable]))) / usable.sum())
-        if usable.any() else float("nan"),
-        "nominal": float(np.mean(ms.nominal[usable] < 0)) if usable.any() else float("nan"),
+        "expected": share["expected"] if share else nan,
+        # sd of the realised share of stable applications given every application's data:
+        # each application's own uncertainty and the population's (module doc)
+        "sd": share["sd"] if share else nan,
+        "sd_within": share["sd_within"] if share else nan,
+        "sd_population": share["sd_population"] if share else nan,
+        "lo": max(0.0, share["expected"] - 1.96 * share["sd"]) if share else nan,
+        "hi": min(1.0, share["expected"] + 1.96 * share["sd"]) if share else nan,
+        "level": 0.95,
+        "nominal": float(np.mean(ms.nominal[usable] < 0)) if usable.any() else nan,
         "borrowing_expected": float(np.nanmean(verdict[usable & borrowed])) if (usable & borrowed).any() else None,
         "n_applications": int(usable.sum()), "n_with_posterior": int((has & usable).sum()),
-        "n_draws": int(n_draws), "n_draws_outside": int(outside.sum()),
+        "n_draws": int(B * k), "n_population_replicates": int(B), "n_draws_outside": int(outside.sum()),
         "n_invalid_draws": int(np.sum(keep & ~finite)),
         "method": "mean over the usable applications of P(stable | data of the application): the share of "
-                  "stable draws of its posterior (applications without a covariance: their 0/1 verdict)"}}
+                  f"stable draws of its posterior, {k} under each of {B} population replicates (applications "
+                  "without a covariance: their 0/1 verdict); sd = sqrt(E_b[sum_i p_ib (1 - p_ib)] / n^2 + "
+                  "Var_b(mean_i p_ib)), lo/hi = expected -+ 1.96 sd"}}
     columns = {"p_stable_given_data": verdict,
                "borrowed": np.array([",".join(r.borrowed) for r in ms.records], dtype=object)}
     return entry, columns
