@@ -11,16 +11,23 @@ Columns: applications not determining every parameter (``non-id``); the truth; t
 rule (non-identifiable applications dropped, nominal verdicts of the rest); the nominal
 verdicts of all applications (borrowing ones at their posterior median); P(stable) as the
 mean over all applications of P(stable | data of the application) from posterior draws
-(the study's ``results.MODEL.pooling.p_stable.expected``) and its standard deviation given
-the data (``sd`` = sqrt(sum p_i (1 - p_i)) / n: how far the realised share of the truth may
-lie from it); the same over the borrowing
-applications alone against their truth. The last rows: mean error, mean |error| and the
-largest |error| over the seeds.
+under every population replicate (the study's ``results.MODEL.pooling.p_stable.expected``)
+and its standard deviation given the data (``sd``: how far the realised share of the truth
+may lie from it; its two parts, the applications' own uncertainty and the population's,
+``pooling.p_stable.sd_within`` / ``sd_population``) with the 95 % interval
+``pooling.p_stable.lo``–``hi``; where the error comes from: the sum of ``p_i - 1[stable_i]``
+over the identified and over the borrowing applications (each divided by n), and how many
+of each are flipped (|p_i - truth_i| > 0.5); the same over the borrowing applications
+alone against their truth. The last rows: mean error, mean |error| and the largest |error|
+over the seeds, RMS of error / sd and the share of seeds whose truth lies in the interval.
 
 Usage (from the repository root)::
 
     python benchmarks/bench_pooling.py [--seeds 0-9] [--applications 120] [--ramp-start 0.6]
         [--model-error on|off]
+
+The tables in docs/identification.md: ``--seeds 0-9`` (development: the accuracy floor of
+``modelgen.uq.pooled`` was chosen on them) and ``--seeds 100-109`` (held out).
 """
 
 from __future__ import annotations
@@ -85,12 +92,22 @@ def one_seed(seed: int, folder: Path, procedure: Path, n_apps: int, model_error:
         return {"seed": seed, "n": len(ms.records), "non_id": int(np.sum(~ok)), "used": int(used.sum()),
                 "truth": float(stable.mean()), "dropped": float(np.mean(ms.nominal[ok & used] < 0)),
                 "nominal": float(np.mean(ms.nominal[used] < 0)), "expected": nan, "sd": nan, "truth_b": nan,
-                "expected_b": nan, "seconds": seconds, "reason": pool.get("reason", "")}
+                "expected_b": nan, "seconds": seconds, "reason": pool.get("reason", ""), "sd_within": nan,
+                "sd_population": nan, "lo": nan, "hi": nan, "err_id": nan, "err_b": nan, "flips_id": 0,
+                "flips_b": 0}
     p_i = ms.columns["p_stable_given_data"]
-    return {"seed": seed, "n": len(ms.records), "non_id": int(np.sum(~ok)), "used": int(used.sum()),
+    ps = pool["p_stable"]
+    n = len(ms.records)
+    err = np.where(used, p_i - stable, 0.0)
+    flipped = used & (np.abs(p_i - stable) > 0.5)
+    return {"seed": seed, "n": n, "non_id": int(np.sum(~ok)), "used": int(used.sum()),
             "truth": float(stable.mean()), "dropped": float(np.mean(ms.nominal[ok & used] < 0)),
-            "nominal": float(np.mean(ms.nominal[used] < 0)), "expected": float(pool["p_stable"]["expected"]),
-            "sd": float(pool["p_stable"]["sd"]),
+            "nominal": float(np.mean(ms.nominal[used] < 0)), "expected": float(ps["expected"]),
+            "sd": float(ps["sd"]), "sd_within": float(ps.get("sd_within", np.nan)),
+            "sd_population": float(ps.get("sd_population", np.nan)),
+            "lo": float(ps.get("lo", np.nan)), "hi": float(ps.get("hi", np.nan)),
+            "err_id": float(err[~borrowed].sum() / n), "err_b": float(err[borrowed].sum() / n),
+            "flips_id": int(np.sum(flipped & ~borrowed)), "flips_b": int(np.sum(flipped & borrowed)),
             "truth_b": float(stable[borrowed].mean()) if borrowed.any() else float("nan"),
             "expected_b": float(np.mean(p_i[borrowed])) if borrowed.any() else float("nan"),
             "seconds": seconds}
@@ -110,14 +127,16 @@ def main() -> int:
         print(f"drags, {args.applications} applications, ramp-in from {args.ramp_start:g} of the set force, "
               f"model-error process {args.model_error}")
         print("| seed | non-id | used | truth | dropped (former) | nominal, all | **P(stable) = mean P(stable|data)** "
-              "| its sd | borrowing: truth / mean P | study s |")
-        print("|---|---|---|---|---|---|---|---|---|---|")
+              "| its sd (own / population) | 95 % interval | error from identified / borrowing (flipped) "
+              "| borrowing: truth / mean P | study s |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|")
         for seed in _seeds(args.seeds):
             r = one_seed(seed, folder, procedure, args.applications, args.model_error == "on")
             rows.append(r)
             print(f"| {seed} | {r['non_id']} of {r['n']} | {r['used']} | {r['truth']:.3f} | {r['dropped']:.3f} | "
-                  f"{r['nominal']:.3f} | **{r['expected']:.3f}** | {r['sd']:.3f} | "
-                  f"{r['truth_b']:.3f} / {r['expected_b']:.3f} | "
+                  f"{r['nominal']:.3f} | **{r['expected']:.3f}** | {r['sd']:.3f} ({r['sd_within']:.3f} / "
+                  f"{r['sd_population']:.3f}) | {r['lo']:.3f}–{r['hi']:.3f} | {r['err_id']:+.3f} ({r['flips_id']}) / "
+                  f"{r['err_b']:+.3f} ({r['flips_b']}) | {r['truth_b']:.3f} / {r['expected_b']:.3f} | "
                   f"{r['seconds']:.1f} |" + (f" pooling not available: {r['reason']}" if r.get("reason") else ""),
                   flush=True)
     truth = np.array([r["truth"] for r in rows])
@@ -135,6 +154,10 @@ def main() -> int:
     z = z[np.isfinite(z)]
     print(f"mean P(stable|data) against its own sd: RMS z {np.sqrt(np.mean(z ** 2)):.2f}, "
           f"|error| <= 2 sd in {int(np.sum(np.abs(z) <= 2))} of {z.size}")
+    inside = [r["lo"] <= r["truth"] <= r["hi"] for r in rows if np.isfinite(r["lo"])]
+    print(f"truth inside the study's 95 % interval: {int(sum(inside))} of {len(inside)}")
+    sd = np.array([r["sd"] for r in rows])
+    print(f"sd given the data: median {np.nanmedian(sd):.4f} (so |error| <= 0.02 is {0.02 / np.nanmedian(sd):.2f} sd)")
     share = np.mean([r["used"] / r["n"] for r in rows])
     print(f"applications contributing: {100 * share:.1f} %")
     return 0

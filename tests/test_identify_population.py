@@ -7,7 +7,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from modelgen.identify.population import fit_population, pool, posteriors
+from modelgen.identify.population import (
+    fit_population,
+    pool,
+    posteriors,
+    replicate_populations,
+    share_given_data,
+    with_accuracy_floor,
+)
 from modelgen.uq.pooled import pool_records
 from modelgen.uq.tasks import AppRecord
 
@@ -140,3 +147,93 @@ def test_coefficient_space_pooling_borrows_the_undetermined_direction():
     post = records[0].posterior
     assert post["space"] == "coefficients" and post["params_cov"].shape == (2, 2)
     assert np.sqrt(post["params_cov"][1, 1]) / borrowed_b[0] > 0.05     # the population's spread, not 2 %
+
+
+def _share_case(seed, n, n_replicates):
+    """One small procedure whose applications determine a only roughly (noise 0.25 of ln a
+    against a population spread of 0.2): the share with a below the population median, its
+    estimate and sd given the data, and the truth."""
+    from scipy.stats import norm
+
+    rng = np.random.default_rng(seed)
+    mean, cov = np.log([1.0, 2.0]), np.array([[0.04, 0.02], [0.02, 0.05]])
+    z = rng.multivariate_normal(mean, cov, n)
+    sd = np.array([0.25, 0.1]) * rng.uniform(0.5, 1.5, (n, 1))
+    est = np.exp(z + sd * rng.standard_normal((n, 2)))
+    c = np.array([np.diag((e * s) ** 2) for e, s in zip(est, sd)])
+    pop = fit_population(est, c)
+    pops = replicate_populations(est, c, pop, n_replicates, seed=seed) if n_replicates else [pop]
+    p = np.column_stack([norm.cdf((mean[0] - q.mean[:, 0]) / np.sqrt(q.cov[:, 0, 0]))
+                         for q in (posteriors(r, est, c) for r in pops)])
+    return share_given_data(p), float(np.mean(z[:, 0] < mean[0]))
+
+
+def test_share_sd_includes_the_population_uncertainty_and_is_calibrated():
+    with_pop, known = [], []
+    for seed in range(30):
+        share, truth = _share_case(seed, 25, 20)
+        with_pop.append((share["expected"] - truth) / share["sd"])
+        assert share["sd_population"] > 0 and share["n_replicates"] == 20
+        share0, _ = _share_case(seed, 25, 0)
+        known.append((share0["expected"] - truth) / share0["sd"])
+        assert share0["sd_population"] == 0.0
+    rms, rms_known = np.sqrt(np.mean(np.square(with_pop))), np.sqrt(np.mean(np.square(known)))
+    # 25 applications: the population is uncertain and moves every application together;
+    # taken as known, the sd is far too small
+    assert 0.7 < rms < 1.35, rms
+    assert rms_known > 1.6, rms_known
+
+
+def test_share_given_data_removes_the_draws_noise():
+    p = np.array([[0.5, 0.5], [0.2, 0.2], [1.0, 1.0]])
+    exact = share_given_data(p)
+    assert exact["expected"] == np.mean(p[:, 0]) and exact["sd_population"] == 0.0
+    np.testing.assert_allclose(exact["sd"], np.sqrt(0.25 + 0.16) / 3)
+    drawn = share_given_data(p, draws=10)                 # p from 10 draws each: p(1-p) biased low
+    np.testing.assert_allclose(drawn["sd_within"] ** 2, (0.25 + 0.16) * 10 / 9 / 9)
+    one = share_given_data(np.array([[np.nan, 0.3], [0.0, 0.0]]))
+    assert one["p"][0] == 0.3 and np.isfinite(one["sd"])
+
+
+def test_accuracy_floor_adds_variance_only_and_keeps_undetermined_components():
+    _, est, cov, gone = _procedure(n=50, seed=3)
+    floored = with_accuracy_floor(est, cov, 0.01)
+    scale = np.nanmedian(np.abs(est), axis=0)
+    for i in range(est.shape[0]):
+        obs = np.flatnonzero(np.isfinite(est[i]))
+        diff = floored[i][np.ix_(obs, obs)] - cov[i][np.ix_(obs, obs)]
+        np.testing.assert_allclose(np.diag(diff), (0.01 * scale[obs]) ** 2)
+        assert np.all(np.linalg.eigvalsh(diff) >= -1e-30)
+    assert np.all(np.isnan(floored[gone, 1, :])) and np.all(np.isnan(floored[gone][:, :, 1]))
+    # a covariance pinning one direction far below the floor: that direction now has the floor's size
+    pinned = np.array([[[1.0, 1.0 - 1e-9], [1.0 - 1e-9, 1.0]]])
+    w = np.linalg.eigvalsh(with_accuracy_floor(np.array([[10.0, 10.0]]), pinned, 0.01)[0])
+    assert w[0] > 0.9 * 0.01 ** 2 * 100
+
+
+def test_replicates_are_seeded_and_scatter_like_the_population_estimate():
+    _, est, cov, _ = _procedure(n=120, seed=2)
+    pop = fit_population(est, cov)
+    a = replicate_populations(est, cov, pop, 30, seed=5)
+    b = replicate_populations(est, cov, pop, 30, seed=5)
+    c = replicate_populations(est, cov, pop, 30, seed=6)
+    assert len(a) == 30 and all(np.array_equal(x.mean, y.mean) for x, y in zip(a, b))
+    assert not np.array_equal(a[0].mean, c[0].mean)
+    spread = np.std([r.mean for r in a], axis=0)
+    # the standard error of a population mean: ~ sqrt((S + typical C) / n)
+    expect = np.sqrt((np.diag(pop.cov) + np.array([0.1, 0.05, 0.1]) ** 2 * 1.4) / 120)
+    assert np.all((0.5 * expect < spread) & (spread < 1.8 * expect)), (spread, expect)
+
+
+def test_pool_records_attaches_population_replicates():
+    _, est, cov, gone = _procedure(n=60, seed=4)
+    names = ("a", "b", "c")
+    records = [AppRecord("m", i + 1, "non-identifiable" if g else "ok", "", params=dict(zip(names, est[i])),
+                         covariance=cov[i]) for i, g in enumerate(gone)]
+    entry = pool_records(records, names)
+    assert entry["n_population_replicates"] == 20 and entry["accuracy_floor"] > 0
+    rep = records[0].posterior["replicates"]
+    assert rep["mean"].shape == (20, 3) and rep["cov"].shape == (20, 3, 3)
+    # the replicates scatter around the posterior, less than the posterior's own width
+    sd = np.sqrt(np.diag(records[0].posterior["cov"]))
+    assert np.all(np.std(rep["mean"], axis=0) < sd)

@@ -299,11 +299,13 @@ def with_accuracy_floor(estimates, covariances, relative: float) -> np.ndarray:
 
 
 def replicate_populations(estimates, covariances, population: Population, n_replicates: int = 20,
-                          seed=0) -> list[Population]:
+                          seed=0, tol: float = 1e-4, max_iter: int = 500) -> list[Population]:
     """The population's own uncertainty: ``population`` refitted on ``n_replicates``
     resamples of the applications (with replacement; EM started at ``population``).
     A resample on which some component is determined by fewer than two applications is
-    skipped (the list may be shorter). ``seed``: int or tuple of ints."""
+    skipped (the list may be shorter). ``seed``: int or tuple of ints; ``tol``, ``max_iter``:
+    of each refit's EM (:func:`fit_population`; a replicate is one draw of the population's
+    uncertainty, 1e-4 of a standard deviation is far below that uncertainty)."""
     x = np.atleast_2d(np.asarray(estimates, dtype=np.float64))
     C = np.asarray(covariances, dtype=np.float64)
     words = [int(w) for w in np.atleast_1d(seed)]
@@ -312,8 +314,8 @@ def replicate_populations(estimates, covariances, population: Population, n_repl
     for _ in range(int(n_replicates)):
         rows = rng.integers(0, x.shape[0], x.shape[0])
         try:
-            out.append(fit_population(x[rows], C[rows], population.names, population.log,
-                                      start=(population.mean, population.cov)))
+            out.append(fit_population(x[rows], C[rows], population.names, population.log, max_iter=max_iter,
+                                      tol=tol, start=(population.mean, population.cov)))
         except (ValueError, np.linalg.LinAlgError):
             continue
     return out
