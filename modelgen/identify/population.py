@@ -22,7 +22,14 @@ applications that do excite them. Instead (a random-effects / empirical-Bayes mo
   mean ``mu_i = V_i (S⁻¹ m + P_iᵀ C_i⁻¹ y_i)`` — the precision-weighted combination of its
   own estimate and the population. Directions the application determines keep (almost)
   their own estimate; directions it does not come from the population, conditioned on
-  the determined ones through the population's correlations.
+  the determined ones through the population's correlations;
+* the population's own uncertainty (:func:`replicate_populations`): ``m, S`` refitted on
+  resamples of the applications; every application's posterior under each replicate;
+* the share of applications with an event given all the data (:func:`share_given_data`):
+  the mean of the posterior predictive probabilities and its standard deviation, the
+  applications' own uncertainty plus the population's;
+* :func:`with_accuracy_floor`: a relative floor on every estimate's variance, for the
+  systematic errors a least-squares covariance does not describe.
 
 Shapes: n applications, p parameters. Units: those of the estimates (tribometer units in
 :mod:`modelgen.identify`); the transformed space is dimensionless where logarithmic.

@@ -3,7 +3,9 @@
 After the per-application fits of one model, :func:`pool_records` fits the procedure's
 population of parameters (:mod:`modelgen.identify.population`) from every application
 that determines at least one parameter — ``ok`` and ``non-identifiable`` alike, each with
-its own covariance — and gives every application its posterior. An application whose
+its own covariance plus an accuracy floor of :data:`ACCURACY_FLOOR` of the component's
+typical size — refits it on :data:`N_REPLICATES` resamples of the applications, and gives
+every application its posterior under the fit and under each replicate. An application whose
 estimator left parameters undetermined keeps its status and reason (flagged in every
 output) and *borrows* them: its nominal parameters become its posterior median, so it
 enters every CDF and probability instead of being dropped. Its model-error band is not
@@ -12,8 +14,10 @@ point (counted, ``n_without_band``). Applications that determine every parameter
 their own estimate as the nominal one (their posterior differs from it by the shrinkage).
 
 :func:`stability_probabilities` then turns each application's posterior into
-``P(stable | data of application i)`` by seeded draws through the model's evaluator, and
-P(stable) as the mean of those (``results.MODEL.pooling.p_stable``).
+``P(stable | data of application i)`` by seeded draws through the model's evaluator under
+every replicate (the posterior predictive), and P(stable) as the mean of those with the
+standard deviation of the realised share given the data, the population's uncertainty
+included (``results.MODEL.pooling.p_stable``: ``expected``, ``sd``, ``lo``, ``hi``).
 """
 
 from __future__ import annotations
@@ -131,7 +135,8 @@ def pool_records(records: list, names: tuple, library=None) -> dict:
 
     ``records``: the model's :class:`~.tasks.AppRecord` list, modified in place:
     ``posterior`` = {"space": "coefficients" | "parameters", "mean" (d,), "cov" (d, d) in
-    that space, "params" (p,), "params_cov" (p, p) in tribometer units}; for an application
+    that space, "params" (p,), "params_cov" (p, p) in tribometer units, "replicates":
+    {"mean" (B, d), "cov" (B, d, d)} its posterior under each population replicate}; for an application
     that borrows, ``borrowed`` = the parameters it did not determine, ``params`` = its
     posterior point, its reason extended. ``library``: the law's known-structure library;
     when every usable fit carries its coefficient likelihood (equation error), the
