@@ -23,10 +23,16 @@ changes what one application holds (the ramp-in weighs more in the mean COF, so 
 Coulomb P(stable) moves); fewer applications change the sequence itself (fewer power
 blocks, a shorter sequence relative to the memory). The header says which was used.
 
+The calibration of the headline interval (block bootstrap and sequence model) on four
+generators with different memory is ``benchmarks/bench_sampling.py``; ``--sampling-store
+DIR`` prints its table of the runs stored in DIR for ``--seeds`` (default 100-119 there)
+instead of running this benchmark.
+
 Usage (from the repository root)::
 
     python benchmarks/bench_calibration.py [--seeds 100-115] [--workers 2] [--json out.json]
         [--fixed-blocks 1,10,40] [--model-error off]
+    python benchmarks/bench_calibration.py --sampling-store /tmp/sampling --seeds 100-119
 """
 
 from __future__ import annotations
@@ -172,7 +178,20 @@ def main() -> int:
     parser.add_argument("--fixed-blocks", default="", metavar="B,B,...",
                         help="also the ratio of the moving-block bootstrap at these fixed block lengths")
     parser.add_argument("--json", type=Path, default=None, help="also write the numbers to this file")
+    parser.add_argument("--sampling-store", type=Path, default=None, metavar="DIR",
+                        help="print the calibration table of bench_sampling.py for the runs stored in DIR")
     args = parser.parse_args()
+    if args.sampling_store is not None:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        import bench_sampling
+
+        if not args.sampling_store.is_dir():
+            parser.error(f"--sampling-store {args.sampling_store}: no such folder")
+        table = bench_sampling.analyse(args.sampling_store, list(bench_sampling.GENERATORS), args.seeds)
+        bench_sampling.print_table(table, args.seeds)
+        if args.json:
+            args.json.write_text(json.dumps(table, indent=1))
+        return 0
     if len(args.seeds) < 2:
         parser.error("need at least two seeds for a spread")
     synth_args = {}

@@ -19,10 +19,20 @@ Calibrated: ratio spread / mean s.e. in [0.8, 1.25] and coverage 90-98 %. The st
 of the spread over K seeds is ``sd / sqrt(2 (K - 1))``: 20 seeds pin the ratio to about
 +-16 %. Thresholds are chosen on seeds 0-19 and reported on seeds 100-119.
 
+``--analyse`` re-estimates the sequence model of every stored run with the current code (the
+bootstrap rows are the stored ones), so a change of the model needs no new runs; the truth of
+each generator is the mean P over all its stored seeds. ``--fast`` stores the Coulomb model
+only (its margins at the mean measured COF of each application, from the procedure in memory:
+without the study's smoothing of the measured COF: on seeds 100-119 of the default generator
+the same P(stable) as the study's Coulomb model in 17 of 20, at most one application apart,
+in about a twentieth of the time). Runs stored before the design covariates held the schedule's thermal history
+(design version 1) are brought up to date with ``--redesign``.
+
 Usage (from the repository root)::
 
-    python benchmarks/bench_sampling.py --run --generators default,drift --seeds 0-19 --store /tmp/sampling
-    python benchmarks/bench_sampling.py --analyse --store /tmp/sampling --seeds 100-119
+    python benchmarks/bench_sampling.py --run --fast --seeds 0-19,100-119 --store /tmp/sampling
+    python benchmarks/bench_sampling.py --run --generators default --seeds 100-119 --store /tmp/sampling-study
+    python benchmarks/bench_sampling.py --analyse --store /tmp/sampling --seeds 100-119 [--json table.json]
 """
 
 from __future__ import annotations
@@ -39,6 +49,9 @@ from pathlib import Path
 import numpy as np
 
 ACCEPT_RATIO = (0.8, 1.25)
+#: version of the stored design covariates (2: with the thermal history of the schedule); older stored runs
+#: are brought up to date with ``--redesign``
+DESIGN_VERSION = 2
 ACCEPT_COVER = (0.90, 0.98)
 GENERATORS = {
     "default": {},
@@ -82,7 +95,7 @@ def run_one(generator: str, seed: int, models: tuple, store: Path) -> dict:
         result = run_study(path, options=StudyOptions(models=models, n_boot=1000, seed=0, extremes_check=False,
                                                       identification_draws=0, sweeps=False))
         apps = list(open_procedure(path).applications())
-        design = design_features([a.normal_force for a in apps], [a.velocity for a in apps])
+        design = design_features([a.normal_force for a in apps], [a.velocity for a in apps], [a.time for a in apps])
     arrays, meta = {}, {"generator": generator, "seed": seed, "models": {}}
     for name, ms in result.models.items():
         arrays[f"{name}__nominal"] = ms.nominal
@@ -91,21 +104,57 @@ def run_one(generator: str, seed: int, models: tuple, store: Path) -> dict:
                                 "model": s["sampling"]["model"], "headline": {k: s["sampling"][k] for k in
                                                                               ("lo", "hi", "std", "from")}}
     arrays["design"] = design
+    arrays["design_version"] = np.array(DESIGN_VERSION)
     np.savez(store / f"{generator}-{seed}.npz", **arrays)
     (store / f"{generator}-{seed}.json").write_text(json.dumps(meta, default=float))
     return {"seconds": time.perf_counter() - t0, **{n: m["p"] for n, m in meta["models"].items()}}
 
 
 def _reestimate(store: Path, gen: str, seed: int, name: str, row: dict) -> dict:
-    """The stored run's row with the sequence model and headline of the current code."""
+    """The stored run's row with the sequence model and headline of the current code (the headline
+    rule of :func:`modelgen.uq.sampling.interval`: the wider of the bootstrap and the model)."""
     from modelgen.uq import longrun
 
     arrays = np.load(store / f"{gen}-{seed}.npz")
+    if int(arrays.get("design_version", 1)) < DESIGN_VERSION:
+        raise SystemExit(f"{store}/{gen}-{seed}.npz: stored design covariates predate version {DESIGN_VERSION}; "
+                         f"run --redesign first")
     model = longrun.long_run(arrays[f"{name}__nominal"], seed=0, design=arrays["design"])
     boot = row["bootstrap"]
     wider = model.available and (model.hi - model.lo) > (boot["hi"] - boot["lo"])
     headline = {"lo": model.lo, "hi": model.hi, "std": model.std} if wider else boot
-    return {**row, "model": {"lo": model.lo, "hi": model.hi, "std": model.std}, "headline": headline}
+    return {**row, "model": {"lo": model.lo, "hi": model.hi, "std": model.std, "determined": model.determined},
+            "headline": headline}
+
+
+def _design(proc) -> np.ndarray:
+    """The sequence model's design covariates of a procedure generated in memory."""
+    from modelgen.uq import longrun
+
+    m = proc.measured
+    return longrun.design_features(list(m["normal_force"]), list(m["velocity"]), list(m["time"]))
+
+
+def redesign(store: Path, generator: str, seed: int, thermal: dict) -> None:
+    """Bring a stored run's design covariates to the current :func:`longrun.design_features`:
+    its own first seven columns (loads and speeds) are kept and the schedule's thermal-history
+    columns are appended from one procedure of the same generator regenerated in memory
+    (``thermal``, cached per generator): they depend on the seed only through the sensor
+    noise of force and speed (below 2e-4 in standardised units), and regenerating every
+    stored procedure would cost as much as the runs."""
+    from modelgen.data.synth import generate
+
+    path = store / f"{generator}-{seed}.npz"
+    arrays = dict(np.load(path))
+    if generator not in thermal:
+        thermal[generator] = _design(generate(seed=seed, procedure=procedure(generator)))
+    full = thermal[generator]
+    old = arrays["design"]
+    if old.shape[1] + 4 != full.shape[1] or old.shape[0] != full.shape[0]:
+        raise SystemExit(f"{path}: stored design {old.shape} does not match the current {full.shape}; --run it anew")
+    arrays["design"] = np.column_stack([old, full[:, old.shape[1]:]])
+    arrays["design_version"] = np.array(DESIGN_VERSION)
+    np.savez(path, **arrays)
 
 
 def run_fast(generator: str, seed: int, store: Path) -> dict:
@@ -114,17 +163,18 @@ def run_fast(generator: str, seed: int, store: Path) -> dict:
     constant law identifies, without the TV smoothing), from the procedure generated in memory."""
     import modelgen
     from modelgen.data.synth import generate
-    from modelgen.uq import bootstrap, longrun, sampling
+    from modelgen.uq import bootstrap, sampling
 
     t0 = time.perf_counter()
     proc = generate(seed=seed, procedure=procedure(generator))
     mu = proc.measured["mu"].mean(axis=1)
     margins = np.asarray(modelgen.load_model("hoffmann_coulomb").evaluator("numpy").max_real({"mu": mu}), float)
-    design = longrun.design_features(list(proc.measured["normal_force"]), list(proc.measured["velocity"]))
+    design = _design(proc)
     boot = bootstrap.bootstrap_p_stable({"nominal": margins}, n_boot=1000, seed=0)
     meta = boot.pop("_meta")
     s = sampling.interval(margins, boot["nominal"], meta, 0.95, 0, design)
-    np.savez(store / f"{generator}-{seed}.npz", hoffmann_coulomb__nominal=margins, design=design)
+    np.savez(store / f"{generator}-{seed}.npz", hoffmann_coulomb__nominal=margins, design=design,
+             design_version=np.array(DESIGN_VERSION))
     row = {"p": boot["nominal"]["estimate"], "bootstrap": s["bootstrap"] | {"lo": boot["nominal"]["lo"],
                                                                            "hi": boot["nominal"]["hi"]},
            "model": s["model"], "headline": {k: s[k] for k in ("lo", "hi", "std", "from")}}
@@ -157,6 +207,7 @@ def analyse(store: Path, generators: list[str], seeds: list[int]) -> dict:
                 hi = np.array([r[method]["hi"] for r in rows], dtype=float)
                 entry["methods"][method] = {"mean_se": float(np.nanmean(se)), "ratio": sd / float(np.nanmean(se)),
                                             "cover": float(np.mean((lo <= truth) & (truth <= hi)))}
+            entry["not_determined"] = int(sum(not r["model"].get("determined", True) for r in rows))
             out[f"{gen} / {name}"] = entry
     return out
 
@@ -166,20 +217,25 @@ def print_table(table: dict, seeds: list[int]) -> None:
           f"P over the seeds / mean reported s.e. (accepted {ACCEPT_RATIO[0]}..{ACCEPT_RATIO[1]}), cover = share "
           f"of 95 % intervals holding the mean P (accepted {ACCEPT_COVER[0]:.2f}..{ACCEPT_COVER[1]:.2f})")
     print(f"{'generator / model':<38}{'k':>3}{'P mean':>8}{'spread':>8}  "
-          + "".join(f"{m + ' se/ratio/cover':>28}" for m in ("bootstrap", "model", "headline")))
+          + "".join(f"{m + ' se/ratio/cover':>28}" for m in ("bootstrap", "model", "headline")) + "  not determined")
     for key, e in table.items():
         cells = "".join(f"{100 * m['mean_se']:>10.2f}{m['ratio']:>8.2f}{m['cover']:>8.2f}  "
                         for m in e["methods"].values())
-        print(f"{key:<38}{e['k']:>3}{e['p_mean']:>8.3f}{100 * e['spread']:>8.2f}  {cells}")
-    verdicts = [m["ratio"] for e in table.values() for k, m in e["methods"].items() if k == "headline"]
-    ok = all(ACCEPT_RATIO[0] <= r <= ACCEPT_RATIO[1] for r in verdicts)
-    print(f"headline ratios {'all' if ok else 'NOT all'} in {ACCEPT_RATIO}")
+        print(f"{key:<38}{e['k']:>3}{e['p_mean']:>8.3f}{100 * e['spread']:>8.2f}  {cells}{e['not_determined']:>6}")
+    heads = [e["methods"]["headline"] for e in table.values()]
+    ok = all(ACCEPT_RATIO[0] <= m["ratio"] <= ACCEPT_RATIO[1] for m in heads)
+    cover = all(ACCEPT_COVER[0] <= m["cover"] <= ACCEPT_COVER[1] for m in heads)
+    print(f"headline ratios {'all' if ok else 'NOT all'} in {ACCEPT_RATIO}; headline coverage "
+          f"{'all' if cover else 'NOT all'} in {ACCEPT_COVER}")
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--run", action="store_true", help="run the studies and store their arrays")
+    parser.add_argument("--redesign", action="store_true", help="bring the stored runs' design covariates up to "
+                        "the current version (regenerates each procedure in memory)")
     parser.add_argument("--analyse", action="store_true", help="print the calibration table of the stored runs")
+    parser.add_argument("--json", type=Path, help="also write the table to this file")
     parser.add_argument("--generators", default=",".join(GENERATORS))
     parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("100-119"))
     parser.add_argument("--models", default="hoffmann_coulomb,hoffmann_ostermeyer")
@@ -200,8 +256,19 @@ def main() -> int:
                 res = (run_fast(gen, seed, args.store) if args.fast
                        else run_one(gen, seed, tuple(args.models.split(",")), args.store))
                 print(f"bench_sampling: {gen} seed {seed}: {res}", file=sys.stderr, flush=True)
+    if args.redesign:
+        thermal: dict = {}
+        for seed in args.seeds:
+            for gen in generators:
+                path = args.store / f"{gen}-{seed}.npz"
+                if path.exists() and int(np.load(path).get("design_version", 1)) < DESIGN_VERSION:
+                    redesign(args.store, gen, seed, thermal)
+                    print(f"bench_sampling: {gen} seed {seed}: design updated", file=sys.stderr, flush=True)
     if args.analyse:
-        print_table(analyse(args.store, generators, args.seeds), args.seeds)
+        table = analyse(args.store, generators, args.seeds)
+        print_table(table, args.seeds)
+        if args.json:
+            args.json.write_text(json.dumps(table, indent=1))
     return 0
 
 

@@ -10,12 +10,20 @@ from scipy import signal, stats
 from modelgen.uq import longrun, sampling
 
 
-def test_arma11_autocorrelation_matches_statsmodels():
+def test_two_scale_autocorrelation_matches_statsmodels():
+    """AR(1) of share s plus white noise is an ARMA(1,1): its autocorrelation from statsmodels."""
+    from scipy import optimize
     from statsmodels.tsa.arima_process import arma_acf
 
-    for phi, theta in [(0.9, -0.5), (0.3, 0.4), (0.99, -0.95), (0.0, 0.0)]:
-        np.testing.assert_allclose(longrun.arma11_acf(phi, theta, 50), arma_acf([1, -phi], [1, theta], lags=50),
-                                   rtol=1e-12, atol=1e-15)
+    for tau, share in [(5.0, 0.6), (40.0, 0.3)]:
+        phi = math.exp(-1.0 / tau)
+        # MA coefficient with the same lag-1 autocorrelation share * phi (invertible root)
+        def lag1(t, phi=phi, share=share):
+            return (1 + phi * t) * (phi + t) / (1 + 2 * phi * t + t * t) - share * phi
+
+        theta = optimize.brentq(lag1, -phi, 0.0)
+        np.testing.assert_allclose(longrun.two_scale_acf(tau, share, 100.0, 0.0, 60),
+                                   arma_acf([1, -phi], [1, theta], lags=60), rtol=1e-9, atol=1e-12)
 
 
 @pytest.mark.parametrize("rho", [-0.7, 0.1, 0.5, 0.95])
@@ -26,15 +34,47 @@ def test_indicator_covariance_matches_the_bivariate_normal(rho, p):
     assert longrun.indicator_autocovariance(np.array([rho]), p)[0] == pytest.approx(joint - p * p, abs=2e-7)
 
 
-def test_whittle_fit_agrees_with_the_statsmodels_likelihood_fit():
-    from statsmodels.tsa.arima.model import ARIMA
+def test_restricted_likelihood_matches_the_dense_computation():
+    """The Kalman filter REML against the textbook formula with the full covariance matrix R:
+    -1/2 [log|R| + log|X'R^-1 X| + (n-k) log(r'R^-1 r / (n-k))], r the GLS residual."""
+    rng = np.random.default_rng(4)
+    n = 120
+    X = np.column_stack([np.ones(n), rng.standard_normal((n, 3))])
+    u = signal.lfilter([1.0], [1.0, -0.9], rng.standard_normal(n)) + rng.standard_normal(n)
+    models = np.array([[2.0, 0.3, 40.0, 0.5], [0.5, 0.0, 24.0, 0.0], [8.0, 0.6, 300.0, 0.4 - 1e-6]])
+    got, s2 = longrun.reml_loglik(u, X, *models.T)
+    lag = np.abs(np.arange(n)[:, None] - np.arange(n)[None, :])
+    for (ts, ss, tl, sl), ll, v in zip(models, got, s2):
+        R = ss * np.exp(-lag / ts) + sl * np.exp(-lag / tl) + (1 - ss - sl) * np.eye(n)
+        Ri = np.linalg.inv(R)
+        A = X.T @ Ri @ X
+        r = u - X @ np.linalg.solve(A, X.T @ Ri @ u)
+        rss = r @ Ri @ r / (n - X.shape[1])
+        ref = -0.5 * (np.linalg.slogdet(R)[1] + np.linalg.slogdet(A)[1] + (n - X.shape[1]) * math.log(rss))
+        assert ll == pytest.approx(ref, abs=1e-8) and v == pytest.approx(rss, rel=1e-10)
 
-    rng = np.random.default_rng(3)
-    z = signal.lfilter([1.0, -0.4], [1.0, -0.8], rng.standard_normal(3000))[500:]
-    (phi,), (theta,) = longrun.whittle_arma11(z[None, :])
-    ref = ARIMA(z, order=(1, 0, 1)).fit().params
-    assert phi == pytest.approx(ref[1], abs=0.02) and theta == pytest.approx(ref[2], abs=0.06)
-    assert phi == pytest.approx(0.8, abs=0.03) and theta == pytest.approx(-0.4, abs=0.08)
+
+def test_prior_gives_no_long_memory_its_stated_mass():
+    grid = longrun.model_grid(461)
+    w = longrun.model_prior(grid)
+    assert w.sum() == pytest.approx(1.0)
+    assert w[grid[:, 3] == 0].sum() == pytest.approx(longrun.NO_LONG_MEMORY)
+    assert grid[:, 2].max() == pytest.approx(longrun.MAX_MEMORY * 461)
+
+
+def test_thermal_history_follows_the_pauses():
+    """Two identical applications, the second after a short pause and the third after a long one:
+    the carried heat of the second is larger, and the columns are the design's last four."""
+    force = [np.full(100, 200.0)] * 3
+    speed = [np.full(100, 5.0)] * 3
+    starts = [0.0, 110.0, 5110.0]
+    time = [t0 + 0.01 * np.arange(100) for t0 in starts]
+    raw = longrun._thermal_history(np.array([1000.0] * 3), np.array(starts), np.array([s + 0.99 for s in starts]))
+    assert raw[0, 1:].tolist() == [0.0, 0.0, 0.0]
+    assert np.all(raw[1, 1:] > raw[2, 1:]) and np.all(raw[2, 1:] >= 0)
+    D = longrun.design_features(force, speed, time)
+    assert D.shape == (3, 3)                # work is constant: dropped; the three heat columns stay
+    assert np.all(D[1] > D[2]) and np.all(D[2] > D[0])
 
 
 def _ar1_plus_noise(rng, n, tau, share):
@@ -43,25 +83,29 @@ def _ar1_plus_noise(rng, n, tau, share):
     return math.sqrt(share) * e + math.sqrt(1 - share) * rng.standard_normal(n)
 
 
-@pytest.mark.parametrize("tau, share", [(None, 0.0), (15.0, 0.6)])
-def test_standard_error_is_calibrated_on_sequences_with_known_memory(monkeypatch, tau, share):
-    """Spread of P over 60 independent sequences against the mean reported standard error:
-    with 60 sequences the ratio is known to about +-9 %, so [0.75, 1.3] fails a wrong
-    variance (the iid formula is off by a factor 2.5 for the correlated case)."""
-    monkeypatch.setattr(longrun, "BIAS_DRAWS", 60)
-    monkeypatch.setattr(longrun, "MC_DRAWS", 1500)
+@pytest.mark.parametrize("tau, share, n", [(None, 0.0, 300), (15.0, 0.6, 300), (100.0, 0.3, 461)])
+def test_standard_error_is_calibrated_on_sequences_with_known_memory(monkeypatch, tau, share, n):
+    """Spread of P over 40 independent sequences against the mean reported standard error: with
+    40 sequences the ratio is known to about +-11 %. The reported value is the posterior 70 %
+    quantile, conservative where the memory is visible (about 0.7 for tau = 15), so the band is
+    [0.55, 1.4]: it fails a wrong variance (the iid formula is off by a factor 2.5 for tau = 15
+    and by more than 3 for a memory of 100 applications in 461, the drift of ``bench_sampling``)."""
+    monkeypatch.setattr(longrun, "MC_DRAWS", 1000)
+    monkeypatch.setattr(longrun, "SHARE_STEP", 0.2)
     rng = np.random.default_rng(11)
-    n, cut = 300, 0.25                                   # P(stable) = Phi(0.25) = 0.60
+    cut = 0.25                                           # P(stable) = Phi(0.25) = 0.60
     ps, ses, covered = [], [], []
-    for k in range(60):
+    for k in range(40):
         x = rng.standard_normal(n) if tau is None else _ar1_plus_noise(rng, n, tau, share)
         r = longrun.long_run(x - cut, seed=k)
         ps.append(r.estimate)
         ses.append(r.std)
         covered.append(r.lo <= stats.norm.cdf(cut) <= r.hi)
     ratio = np.std(ps, ddof=1) / np.mean(ses)
-    assert 0.75 <= ratio <= 1.3, ratio
-    assert np.mean(covered) >= 0.85
+    assert 0.55 <= ratio <= 1.4, ratio
+    # a memory of 100 in 461 leaves the interval short of its level (about 78 % on these 40
+    # sequences, 80-90 % on the drift generator): stated in docs/study.md, guarded here
+    assert np.mean(covered) >= (0.75 if tau == 100.0 else 0.85)
     iid = math.sqrt(0.6 * 0.4 / n)
     if tau is not None:
         assert np.mean(ses) > 1.8 * iid                  # the memory is seen
@@ -98,21 +142,29 @@ def _interval(x):
 
 def test_headline_is_the_wider_interval_and_says_why():
     boot, s = _interval(_ar1_plus_noise(np.random.default_rng(2), 461, 20.0, 0.8) - 0.2)
-    assert s["model"]["determined"]
-    assert s["from"] == "sequence model" and "memory" in s["why"]
+    assert s["model"]["determined"] and s["determined"]
+    assert s["from"] == "sequence model" and "memory" in s["why"] and "NOT DETERMINED" not in s["why"]
     assert (s["lo"], s["hi"]) == (s["model"]["lo"], s["model"]["hi"])
     assert s["hi"] - s["lo"] > boot["hi"] - boot["lo"]
     curve = s["se_by_block_length"]
     assert curve["block_length"][0] == 1.0 and curve["std"][-1] > curve["std"][0]
 
 
-def test_a_sequence_that_cannot_tell_its_memory_keeps_the_bootstrap_and_says_so():
-    """Memory of 40 applications in 461: on this draw the model's standard error varies by more
-    than half between re-simulated sequences, so it is not the headline, and the words say why."""
-    boot, s = _interval(_ar1_plus_noise(np.random.default_rng(2), 461, 40.0, 0.8) - 0.2)
-    assert not s["model"]["determined"] and s["model"]["se_spread"] > longrun.MAX_SE_SPREAD
-    assert s["from"] == "block bootstrap" and (s["lo"], s["hi"]) == (boot["lo"], boot["hi"])
-    assert "does not determine its own memory" in s["why"] and "too narrow" in s["why"]
+def test_a_sequence_that_cannot_tell_its_memory_says_so_and_is_not_narrow(monkeypatch):
+    """A weak slow component (memory 200 applications, 10 % of the variance, in 461): on this
+    draw the posterior standard error spans a factor of about 3.8 between its 10 % and 90 %
+    quantiles. With the rule at 3 the model is not determined, reports the upper (90 %) value
+    instead of the 70 % one, and the words say so; at the shipped rule (4) it is determined."""
+    x = _ar1_plus_noise(np.random.default_rng(3), 461, 200.0, 0.1) - 0.2
+    shipped = longrun.long_run(x)
+    assert shipped.determined and 3.0 < shipped.se_spread <= longrun.MAX_SE_BAND
+    monkeypatch.setattr(longrun, "MAX_SE_BAND", 3.0)
+    boot, s = _interval(x)
+    model = s["model"]
+    assert not model["determined"] and not s["determined"]
+    assert model["std"] == pytest.approx(model["se_band"][1]) and model["std"] > 1.2 * shipped.std
+    assert "NOT DETERMINED" in s["why"] and "upper value" in s["why"]
+    assert s["hi"] - s["lo"] >= max(boot["hi"] - boot["lo"], model["hi"] - model["lo"]) - 1e-12
 
 
 def test_a_models_interval_does_not_depend_on_the_other_models(tmp_path_factory):

@@ -218,9 +218,9 @@ def build_figures(result) -> list[FigureItem]:
         "sampling_se.png", "Standard error of P(stable) against the bootstrap block length",
         "Moving-block bootstrap standard error at fixed block lengths (points), the block length the study "
         "chose (ring) and the sequence model's standard error (dashed; dotted where the sequence does not "
-        "determine the model's memory, which then does not set the headline). A curve that still rises at the "
-        "longest blocks is memory comparable to the sequence: there the bootstrap alone understates the "
-        "interval and the sequence model sets the headline.",
+        "determine the model's memory, which then reports its upper, 90 % posterior value). A curve that "
+        "still rises at the longest blocks is memory comparable to the sequence: there the bootstrap alone "
+        "understates the interval and the sequence model sets the headline.",
         F.sampling_se({ms.label: ms.summary["sampling"] for ms in models.values()})))
     return items
 

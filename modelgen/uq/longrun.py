@@ -1,69 +1,104 @@
-"""Long-run variance of P(stable) from a fitted model of the sequence of stability margins.
+"""Variance of P(stable) from a fitted model of the sequence of stability margins.
 
 P(stable) is the mean of the indicators ``s_i = 1[m_i < 0]`` of the per-application
 stability margins ``m_i`` (max Re, 1/s) in procedure order. With serial dependence its
-variance is the *long-run* variance of the indicator over ``n``::
+variance over repetitions of the procedure is the *finite-n* variance of a mean::
 
-    Var(P) = (1/n) [ g(0) + 2 sum_{k=1}^{n-1} (1 - k/n) g(k) ],   g(k) = Cov(s_i, s_{i+k}).
+    Var(P) = (1/n) [ g(0) + 2 sum_{k=1}^{n-1} (1 - k/n) g(k) ],   g(k) = Cov(s_i, s_{i+k}),
 
-A resampling method (block bootstrap) estimates the sum only up to its block length;
-memory comparable to ``n / 7`` then shows as a standard error that grows with the block
-length without a plateau. Here the dependence is *modelled* instead:
+not the asymptotic long-run variance (spectral density at 0), which overstates it when the
+memory is comparable to the record. A resampling method (block bootstrap) sees the sum only
+up to its block length; here the dependence is *modelled*:
 
-1. **Gaussian copula.** The margins are replaced by their normal scores
-   ``z_i = Phi^-1((rank_i - 1/2) / n)``, so the marginal distribution is irrelevant and
-   ``s_i = 1[z_i < c]`` with ``c = Phi^-1(P)``.
-2. **AR(p) of the scores** (:mod:`statsmodels`: order by BIC up to ``10 log10 n``, OLS
-   fit). Least squares underestimates the persistence of a short series (Kendall's bias,
-   ``-(1 + 3 phi) / n`` for AR(1): a memory of 100 applications in 461 is estimated at
-   about half), so the coefficients are **bias-corrected** by a parametric bootstrap
-   (Kilian 1998: simulate the fitted model, refit, subtract the mean shift, shrink the
-   correction while the corrected model is not stationary).
-3. **Indicator autocovariance** from the scores' model autocorrelation ``rho_k``: for a
-   bivariate normal pair, ``g(k) = Phi2(c, c; rho_k) - P^2 = (1/2pi) int_0^{asin rho_k}
-   exp(-c^2 / (1 + sin t)) dt`` (smooth integrand, Gauss-Legendre).
+1. **Design.** The margins, monotonically compressed by ``asinh(m / median|m|)`` (keeps the
+   sign), are regressed on covariates every repetition of the procedure shares
+   (:func:`design_features`: the rig's set loads and speeds, and the heat the schedule has
+   put into the disc); that part of the margins is the procedure, not its sampling
+   uncertainty. Each application is stable when the normal score ``u_i`` of its residual is
+   below its own threshold ``c_i`` (the score of minus its fitted value).
+2. **Two time scales plus scatter.** ``u = X b + a + l + w``: a short AR(1) ``a`` (memory
+   0.3 ... 15 applications), a long AR(1) ``l`` (memory 24 applications ... ``MAX_MEMORY``
+   times the record), independent scatter ``w``; memory ``tau`` means lag-1 coefficient
+   ``exp(-1/tau)``, shares of the variance on a grid of 0.1. A single AR(1) fitted to all
+   frequencies follows the short scale and misses the slow one, which dominates the variance
+   of a mean.
+3. **Restricted likelihood** (REML) of every grid model by the Kalman filter, the design's
+   regression coefficients integrated out (so the low frequencies the regression absorbs
+   count against the memory), the scale profiled. REML removes most of the downward
+   small-sample bias of ordinary least squares or Whittle fits for persistent series.
+4. **Integration over the memory.** The grid models are weighted by likelihood x prior
+   (uniform in each lag-1 coefficient and on the simplex of shares, with prior probability
+   ``NO_LONG_MEMORY`` that there is no long component at all): the posterior of the memory,
+   which a short record leaves wide. Each model's ``Var(P)`` is the finite-n sum above with
+   the Gaussian-copula indicator covariance ``g(k) = Phi2(c, c; rho_k) - P^2``
+   (:func:`indicator_autocovariance`), corrected for the applications' own thresholds by
+   the ratio a Monte Carlo of the most likely model shows (own thresholds / one common
+   threshold). The reported variance is the posterior ``SUMMARY_QUANTILE`` quantile of
+   ``Var(P)`` (above the median: the memory the record can barely see sits in the upper
+   tail, and the most likely model understates it); the interval is ``P +- z s.e.``,
+   clipped to [0, 1].
+5. **Not determined.** When the posterior of the standard error spans more than a factor
+   ``MAX_SE_BAND`` between its 10 % and 90 % quantiles, the sequence does not determine its
+   own memory: ``determined`` is False, the reported variance is the posterior's
+   ``UPPER_QUANTILE`` quantile (not a narrow interval the data cannot back) and the summary
+   says so.
 
-The result is a standard error and an *effective number of independent applications*
-``n_eff = P (1 - P) / Var(P)``; the interval is the Wilson score interval with ``n_eff``
-(it stays inside [0, 1] and is not degenerate at P = 0 or 1 when n_eff is finite).
-Seeded (the bias-correction draws): identical numbers for one seed.
+The tuned constants (``NO_LONG_MEMORY``, ``SUMMARY_QUANTILE``, ``MAX_SE_BAND``) were chosen
+on seeds 0-19 of ``benchmarks/bench_sampling.py`` and are reported on seeds 100-119.
+A posterior-based t interval (Satterthwaite degrees of freedom of the posterior of
+``Var(P)``, 3-4 there) covered 100 % on those seeds and was not adopted.
+Seeded (the Monte Carlo of the threshold correction): identical numbers for one seed.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 
 import numpy as np
-from scipy import signal, special, stats
+from scipy import special, stats
 
-#: simulated series of the bias correction
-BIAS_DRAWS = 200
-#: Monte Carlo series of the indicator variance with design-dependent thresholds
-MC_DRAWS = 4000
 #: fewer usable applications than this: no model is fitted
 MIN_APPLICATIONS = 20
-#: a sequence model whose standard error varies more than this (coefficient of variation over
-#: re-simulated sequences) does not determine the memory of the sequence
-MAX_SE_SPREAD = 0.5
-_NODES, _WEIGHTS = np.polynomial.legendre.leggauss(8)
+#: Monte Carlo series of the heterogeneous-threshold correction
+MC_DRAWS = 2000
+#: memory grid (applications) of the short and the long AR(1) component; the long one runs to
+#: MAX_MEMORY x the number of applications
+SHORT_MEMORY = tuple(np.geomspace(0.3, 15.0, 6))
+LONG_MEMORY_MIN, LONG_MEMORY_POINTS = 24.0, 8
+MAX_MEMORY = 0.5
+#: grid step of the variance shares of the two components and the scatter
+SHARE_STEP = 0.1
+#: prior probability that there is no long component (the rest spread uniformly in its lag-1
+#: coefficient and over the shares); without it the many slightly-worse long-memory models
+#: outweigh "no long memory" whenever the record cannot exclude them
+NO_LONG_MEMORY = 0.7
+#: the posterior quantile of Var(P) that is reported
+SUMMARY_QUANTILE = 0.7
+#: posterior 90 % / 10 % quantile of the standard error above this: the memory is not determined,
+#: and the reported variance is the posterior's UPPER_QUANTILE quantile
+MAX_SE_BAND = 4.0
+UPPER_QUANTILE = 0.9
+# NO_LONG_MEMORY, SUMMARY_QUANTILE and MAX_SE_BAND were chosen on seeds 0-19 of benchmarks/bench_sampling.py
+#: cooling time constants (s) of the heat the schedule has put into the disc (design covariates)
+COOLING_TIMES = (150.0, 600.0, 2400.0)
 
 
 @dataclass(frozen=True)
 class LongRun:
     """Model-based sampling uncertainty of one P(stable).
 
-    ``estimate``: P(stable) of the usable applications; ``std``: its standard error;
-    ``lo``/``hi``: the Wilson interval at ``level`` with ``n_eff``; ``n``: usable
-    applications; ``n_eff``: effective independent applications; ``arma``: (phi, theta)
-    of the ARMA(1,1) of the normal scores; ``memory``: the time constant ``-1/ln phi`` (in
-    applications) of its correlated part (0 when phi <= 0), however small that part's
-    share; ``bias_factor``: the variance correction for the
-    fit's small-sample bias (>= 1); ``available``: False with ``reason`` when no model
-    could be fitted; ``se_spread``: coefficient of variation of the standard error the same
-    fit gives on series simulated from the fitted model (how well this sequence determines
-    its own memory); ``determined``: ``se_spread <= MAX_SE_SPREAD``.
+    ``estimate``: P(stable) of the usable applications; ``std``: its standard error (the
+    posterior ``SUMMARY_QUANTILE`` quantile of the variance, ``UPPER_QUANTILE`` when not
+    determined); ``lo``/``hi``: ``estimate +- z std`` clipped to [0, 1]; ``n``: usable
+    applications; ``n_eff``: effective independent applications ``P(1-P)/std^2``;
+    ``memory``: posterior median memory (applications) of the long component, weighted by
+    its share (0 when the posterior puts no weight on one); ``components``: the most likely
+    model ``{"short": [tau, share], "long": [tau, share], "scatter": share}``; ``se_band``:
+    10 % and 90 % posterior quantiles of the standard error; ``determined``: their ratio <=
+    ``MAX_SE_BAND``; ``threshold_factor``: the own-threshold variance correction;
+    ``available``: False with ``reason`` when no model could be fitted.
     """
 
     estimate: float
@@ -73,20 +108,27 @@ class LongRun:
     level: float
     n: int
     n_eff: float
-    arma: tuple
     memory: float
-    bias_factor: float
+    components: dict = field(default_factory=dict)
+    se_band: tuple = (float("nan"), float("nan"))
+    threshold_factor: float = 1.0
     available: bool = True
     reason: str = ""
-    se_spread: float = float("nan")
     determined: bool = False
+
+    @property
+    def se_spread(self) -> float:
+        """Ratio of the 90 % to the 10 % posterior quantile of the standard error."""
+        lo, hi = self.se_band
+        return float(hi / lo) if lo > 0 else float("inf")
 
     def as_dict(self) -> dict:
         d = asdict(self)
-        d["arma"] = list(self.arma)
-        d["method"] = ("ARMA(1,1) of the normal scores of the stability margins (Whittle fit, variance "
-                       "bias-corrected by re-simulation), Gaussian-copula indicator covariance, Wilson interval "
-                       "with the effective number of applications")
+        d["se_band"] = list(self.se_band)
+        d["se_spread"] = self.se_spread
+        d["method"] = ("short + long AR(1) + scatter of the normal scores of the design residuals of the stability "
+                       "margins (restricted likelihood, posterior over the memory); finite-n Gaussian-copula "
+                       "variance of the mean indicator, posterior quantile; normal interval")
         return d
 
 
@@ -110,6 +152,9 @@ def indicator_autocovariance(rho: np.ndarray, p: float) -> np.ndarray:
     return np.interp(np.arcsin(rho), t, table)
 
 
+_NODES, _WEIGHTS = np.polynomial.legendre.leggauss(8)
+
+
 @lru_cache(maxsize=32)
 def _covariance_table(p: float) -> tuple[np.ndarray, np.ndarray]:
     c = special.ndtri(p)
@@ -121,98 +166,131 @@ def _covariance_table(p: float) -> tuple[np.ndarray, np.ndarray]:
     return edges, table - np.interp(0.0, edges, table)
 
 
-#: ARMA(1,1) grid of the Whittle fit: memory time tau (applications, phi = exp(-1/tau)) and MA coefficient
-_TAU = np.geomspace(0.15, 5000.0, 140)
-_PHI = np.r_[0.0, np.exp(-1.0 / _TAU)]
-_THETA = np.linspace(-0.95, 0.95, 39)
-
-
-def arma11_acf(phi, theta, n: int) -> np.ndarray:
-    """Autocorrelation rho(0..n-1) of the ARMA(1,1) ``z_t = phi z_{t-1} + e_t + theta e_{t-1}``.
-
-    ``phi``, ``theta``: scalars or arrays of one shape ``S``; returns ``S + (n,)``.
-    """
-    phi, theta = np.asarray(phi, dtype=np.float64)[..., None], np.asarray(theta, dtype=np.float64)[..., None]
-    r1 = (1.0 + phi * theta) * (phi + theta) / (1.0 + 2.0 * phi * theta + theta * theta)
-    k = np.arange(n)
-    rho = r1 * phi ** np.maximum(k - 1, 0)
-    return np.where(k == 0, 1.0, rho)
-
-
-@lru_cache(maxsize=8)
-def _grid(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The Whittle grid for series of length n: ``1/g`` (G, m) and ``mean log g`` (G,) of the
-    spectral shapes ``g`` at the non-zero Fourier frequencies, and the grid's phi, theta (G,)."""
-    w = 2.0 * np.pi * np.arange(1, (n - 1) // 2 + 1) / n
-    c = np.cos(w)
-    P, T = np.meshgrid(_PHI, _THETA, indexing="ij")
-    P, T = P.ravel(), T.ravel()
-    g = (1.0 + T[:, None] ** 2 + 2.0 * T[:, None] * c) / (1.0 + P[:, None] ** 2 - 2.0 * P[:, None] * c)
-    return 1.0 / g, np.log(g).mean(axis=1), P, T
-
-
-def whittle_arma11(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Whittle estimates (phi, theta) of ARMA(1,1) models of the rows of ``z`` (B, n).
-
-    The profile Whittle objective ``log mean_j(I_j / g_j) + mean_j log g_j`` (periodogram
-    ``I`` at the non-zero Fourier frequencies, mean removed) is evaluated on a fixed grid
-    (memory times 0.15 ... 5000 applications, geometric; MA coefficient -0.95 ... 0.95), all
-    rows at once; the grid minimum is the estimate.
-    """
-    z = np.atleast_2d(z)
-    n = z.shape[1]
-    inv_g, mean_log_g, P, T = _grid(n)
-    f = np.fft.rfft(z - z.mean(axis=1, keepdims=True), axis=1)[:, 1: inv_g.shape[1] + 1]
-    periodogram = (f.real ** 2 + f.imag ** 2) / n          # (B, m)
-    obj = np.log(periodogram @ inv_g.T) + mean_log_g[None, :]
-    best = np.argmin(obj, axis=1)
-    return P[best], T[best]
-
-
-def _simulate(phi: float, theta: float, n: int, draws: int, rng: np.random.Generator) -> np.ndarray:
-    burn = int(min(20000, max(200, 10.0 / max(1e-12, -math.log(max(phi, 1e-300))) if phi > 0 else 200)))
-    e = rng.standard_normal((draws, n + burn))
-    return signal.lfilter([1.0, theta], [1.0, -phi], e, axis=1)[:, burn:]
-
-
-def _variance(rho: np.ndarray, p: float) -> np.ndarray:
-    """Var of the mean of n indicators ``1[z < Phi^-1(p)]`` of normal series with autocorrelations
-    ``rho`` (..., n); returns (...)."""
+def mean_indicator_variance(rho: np.ndarray, p: float) -> np.ndarray:
+    """Finite-n variance of the mean of n indicators ``1[z < Phi^-1(p)]`` of stationary normal
+    series with autocorrelations ``rho`` (..., n); returns (...)."""
     n = rho.shape[-1]
     g = indicator_autocovariance(rho, p)
     k = np.arange(1, n)
     return (g[..., 0] + 2.0 * np.sum((1.0 - k / n) * g[..., 1:], axis=-1)) / n
 
 
-def _scores_rows(y: np.ndarray) -> np.ndarray:
-    r = stats.rankdata(y, axis=1)
-    return special.ndtri((r - 0.5) / y.shape[1])
+def two_scale_acf(tau_short, share_short, tau_long, share_long, n: int) -> np.ndarray:
+    """Autocorrelation rho(0..n-1) of short AR(1) + long AR(1) + scatter (shapes broadcast; (..., n))."""
+    k = np.arange(n)
+    out = 0.0
+    for tau, share in ((tau_short, share_short), (tau_long, share_long)):
+        phi = np.exp(-1.0 / np.asarray(tau, dtype=np.float64))[..., None]
+        out = out + np.asarray(share, dtype=np.float64)[..., None] * phi ** k
+    out = np.broadcast_to(out, np.broadcast(out, k).shape).copy()
+    out[..., 0] = 1.0
+    return out
 
 
-def wilson(p: float, n_eff: float, level: float) -> tuple[float, float]:
-    """Wilson score interval of a proportion ``p`` observed with ``n_eff`` effective trials."""
-    if not (n_eff > 0 and math.isfinite(n_eff)):
-        return 0.0, 1.0
-    z = float(special.ndtri(0.5 + level / 2.0))
-    z2 = z * z / n_eff
-    centre = (p + z2 / 2.0) / (1.0 + z2)
-    half = z * math.sqrt(p * (1.0 - p) / n_eff + z * z / (4.0 * n_eff * n_eff)) / (1.0 + z2)
-    return max(0.0, centre - half), min(1.0, centre + half)
+def reml_loglik(u: np.ndarray, X: np.ndarray, tau_short, share_short, tau_long, share_long):
+    """Restricted log-likelihood (up to a constant) of ``u = X b + a + l + w`` for a vector of models.
+
+    ``a``, ``l``: independent stationary AR(1) with memory ``tau_*`` (lag-1 coefficient
+    ``exp(-1/tau)``) and variance ``share_* s2``; ``w``: white noise of variance
+    ``(1 - share_short - share_long) s2``; ``b`` integrated out (REML), ``s2`` profiled. One
+    Kalman filter over all models and all columns of ``[u, X]`` at once. Returns
+    ``(loglik (G,), s2 (G,))``.
+    """
+    u = np.asarray(u, dtype=np.float64)
+    n = u.size
+    Y = np.column_stack([u, X])
+    m = Y.shape[1]
+    phi1, phi2 = np.exp(-1.0 / np.asarray(tau_short, float)), np.exp(-1.0 / np.asarray(tau_long, float))
+    s1, s2 = np.asarray(share_short, float), np.asarray(share_long, float)
+    r = np.maximum(1.0 - s1 - s2, 0.0)
+    q1, q2 = s1 * (1.0 - phi1 ** 2), s2 * (1.0 - phi2 ** 2)
+    G = phi1.size
+    P11, P22, P12 = s1.copy(), s2.copy(), np.zeros(G)
+    a1, a2 = np.zeros((G, m)), np.zeros((G, m))
+    C = np.zeros((G, m, m))
+    logdet = np.zeros(G)
+    for t in range(n):
+        v = Y[t][None, :] - a1 - a2
+        F = P11 + P22 + 2.0 * P12 + r
+        logdet += np.log(F)
+        vs = v / np.sqrt(F)[:, None]
+        C += vs[:, :, None] * vs[:, None, :]
+        k1, k2 = (P11 + P12) / F, (P12 + P22) / F
+        a1 = phi1[:, None] * (a1 + k1[:, None] * v)
+        a2 = phi2[:, None] * (a2 + k2[:, None] * v)
+        u11, u22, u12 = P11 - k1 * k1 * F, P22 - k2 * k2 * F, P12 - k1 * k2 * F
+        P11, P22, P12 = phi1 ** 2 * u11 + q1, phi2 ** 2 * u22 + q2, phi1 * phi2 * u12
+    cyy, cyx, cxx = C[:, 0, 0], C[:, 0, 1:], C[:, 1:, 1:]
+    rss = cyy - np.einsum("gi,gi->g", cyx, np.linalg.solve(cxx, cyx[:, :, None])[:, :, 0])
+    k = m - 1
+    _, logdet_x = np.linalg.slogdet(cxx)
+    return -0.5 * (logdet + logdet_x + (n - k) * np.log(rss / (n - k))), rss / (n - k)
 
 
-def design_features(normal_force: list, velocity: list) -> np.ndarray:
+def model_grid(n: int) -> np.ndarray:
+    """The grid of models (G, 4): tau_short, share_short, tau_long, share_long."""
+    long_taus = np.geomspace(LONG_MEMORY_MIN, max(LONG_MEMORY_MIN * 1.5, MAX_MEMORY * n), LONG_MEMORY_POINTS)
+    steps = int(round(1.0 / SHARE_STEP))
+    rows = [(a, i * SHARE_STEP, b, j * SHARE_STEP) for a in SHORT_MEMORY for b in long_taus
+            for i in range(steps + 1) for j in range(steps + 1 - i)]
+    g = np.array(rows)
+    g[:, 1] = np.minimum(g[:, 1], 1.0 - 1e-6)
+    g[:, 3] = np.minimum(g[:, 3], 1.0 - 1e-6 - g[:, 1])
+    return g
+
+
+def model_prior(grid: np.ndarray) -> np.ndarray:
+    """Prior weight of each grid model (G,): uniform in the lag-1 coefficients (the memory grid is
+    geometric, so ``d phi = phi / tau d log tau``) and over the shares, with prior probability
+    ``NO_LONG_MEMORY`` that the long component is absent."""
+    ts, _, tl, sl = grid.T
+    w = np.exp(-1.0 / ts) / ts * np.exp(-1.0 / tl) / tl
+    none = sl < 1e-9
+    w = np.where(none, NO_LONG_MEMORY * w / w[none].sum(), (1.0 - NO_LONG_MEMORY) * w / w[~none].sum())
+    return w / w.sum()
+
+
+def _simulate(tau_short, share_short, tau_long, share_long, n, draws, rng) -> np.ndarray:
+    """``draws`` unit-variance series of one two-scale model."""
+    out = math.sqrt(max(1.0 - share_short - share_long, 0.0)) * rng.standard_normal((draws, n))
+    for tau, share in ((tau_short, share_short), (tau_long, share_long)):
+        if share <= 0.0:
+            continue
+        phi = math.exp(-1.0 / tau)
+        e = rng.standard_normal((draws, n))
+        e[:, 1:] *= math.sqrt(1.0 - phi * phi)
+        a = np.empty((draws, n))
+        a[:, 0] = e[:, 0]
+        for t in range(1, n):
+            a[:, t] = phi * a[:, t - 1] + e[:, t]
+        out += math.sqrt(share) * a
+    return out
+
+
+def design_features(normal_force: list, velocity: list, time: list | None = None) -> np.ndarray:
     """Design covariates (n, k) of the applications from their controlled inputs.
 
-    ``normal_force``/``velocity``: per application the loaded-phase samples (N, m/s). The
-    columns are what the rig was set to do, not how the friction answered: log mean normal
-    force and speed, their squares and product, the relative change of the speed from the
-    first to the last tenth (stop vs drag) and the relative range of the normal force
-    (pressure steps). Non-finite entries become the column mean; constant columns are dropped.
+    ``normal_force``/``velocity``/``time``: per application the loaded-phase samples (N, m/s,
+    s). The columns are what the rig was set to do, not how the friction answered: log mean
+    normal force and speed, their squares and product, the relative change of the speed from
+    the first to the last tenth (stop vs drag), the relative range of the normal force
+    (pressure steps); with ``time``, also the log of the application's work ``int F |v| dt``
+    and, per cooling time constant in ``COOLING_TIMES``, the log of the work of all earlier
+    applications decayed by the time since each ended (the schedule's thermal history, which
+    every repetition shares). Non-finite entries become the column mean; constant columns are
+    dropped; columns are standardised.
     """
-    rows = []
-    for f, v in zip(normal_force, velocity):
+    rows, work, t0, t1 = [], [], [], []
+    for i, (f, v) in enumerate(zip(normal_force, velocity)):
         f = np.asarray(f, dtype=np.float64)
         v = np.asarray(v, dtype=np.float64)
+        if time is not None:
+            t = np.asarray(time[i], dtype=np.float64)
+            ok = np.isfinite(f) & np.isfinite(v) & np.isfinite(t)
+            dt = float(np.median(np.diff(t[ok]))) if ok.sum() > 1 else float("nan")
+            work.append(float(np.sum(np.abs(f[ok] * v[ok]))) * dt if ok.any() else float("nan"))
+            t0.append(float(t[ok][0]) if ok.any() else float("nan"))
+            t1.append(float(t[ok][-1]) if ok.any() else float("nan"))
         f, v = f[np.isfinite(f)], v[np.isfinite(v)]
         if f.size < 2 or v.size < 2 or np.mean(f) <= 0 or np.mean(np.abs(v)) <= 0:
             rows.append([np.nan] * 7)
@@ -223,20 +301,49 @@ def design_features(normal_force: list, velocity: list) -> np.ndarray:
         rows.append([lf, lv, lf * lf, lv * lv, lf * lv, (last - first) / max(first, 1e-300),
                      float(np.ptp(f) / np.mean(f))])
     X = np.asarray(rows, dtype=np.float64).reshape(len(rows), 7)
-    mean = np.nanmean(np.where(np.isfinite(X), X, np.nan), axis=0) if len(rows) else np.zeros(7)
+    if time is not None and len(rows):
+        X = np.column_stack([X, _thermal_history(np.array(work), np.array(t0), np.array(t1))])
+    width = X.shape[1]
+    mean = np.nanmean(np.where(np.isfinite(X), X, np.nan), axis=0) if len(rows) else np.zeros(width)
     X = np.where(np.isfinite(X), X, np.nan_to_num(mean)[None, :])
-    keep = np.ptp(X, axis=0) > 1e-9 * np.maximum(1.0, np.abs(X).max(axis=0)) if len(rows) else np.zeros(7, bool)
+    keep = (np.ptp(X, axis=0) > 1e-9 * np.maximum(1.0, np.abs(X).max(axis=0)) if len(rows)
+            else np.zeros(width, bool))
     X = X[:, keep]
     return (X - X.mean(axis=0)) / X.std(axis=0) if X.shape[1] else X
 
 
+def _thermal_history(work: np.ndarray, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
+    """(n, 1 + len(COOLING_TIMES)): log work of each application and log(1 + carried heat / mean
+    work) per cooling time (missing work or times count as none / as the previous gap)."""
+    n = work.size
+    w = np.where(np.isfinite(work) & (work > 0), work, np.nan)
+    scale = float(np.nanmean(w)) if np.isfinite(w).any() else 1.0
+    w = np.nan_to_num(w)
+    gaps = np.r_[0.0, t0[1:] - t1[:-1]]
+    gaps = np.where(np.isfinite(gaps) & (gaps >= 0), gaps, 0.0)
+    cols = [np.log(np.where(w > 0, w, np.nan))]
+    for tc in COOLING_TIMES:
+        heat, h = np.zeros(n), 0.0
+        for i in range(1, n):
+            h = (h + w[i - 1]) * math.exp(-gaps[i] / tc)
+            heat[i] = h
+        cols.append(np.log1p(heat / scale))
+    return np.column_stack(cols)
+
+
 def _residual_model(z: np.ndarray, design: np.ndarray | None):
-    """OLS of the scores on the design (with a constant); returns (fitted (n,), residuals (n,), dof)."""
+    """OLS of the scores on the design (with a constant); returns (fitted (n,), residuals (n,), X)."""
     n = z.size
     X = np.ones((n, 1)) if design is None or design.size == 0 else np.column_stack([np.ones(n), design])
     beta, *_ = np.linalg.lstsq(X, z, rcond=None)
     fitted = X @ beta
-    return fitted, z - fitted, n - int(np.linalg.matrix_rank(X))
+    return fitted, z - fitted, X
+
+
+def _full_rank(X: np.ndarray) -> np.ndarray:
+    """The columns of X that are not linear combinations of earlier ones (pivot-free QR)."""
+    r = np.abs(np.linalg.qr(X, mode="r").diagonal())
+    return X[:, r > 1e-9 * max(float(r.max()), 1e-300)]
 
 
 def _score_of(sample: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -248,16 +355,41 @@ def _score_of(sample: np.ndarray, values: np.ndarray) -> np.ndarray:
     return special.ndtri(levels)
 
 
-def _mc_variance(phi: float, theta: float, thresholds: np.ndarray, rng: np.random.Generator) -> float:
-    """Var of mean_i 1[u_i < c_i] for a unit-variance ARMA(1,1) series u (Monte Carlo)."""
-    u = _simulate(phi, theta, thresholds.size, MC_DRAWS, rng)
-    u /= math.sqrt(max(float(arma11_variance(phi, theta)), 1e-300))
-    return float(np.var((u < thresholds[None, :]).mean(axis=1), ddof=1))
+def _weighted_quantile(values: np.ndarray, weights: np.ndarray, q: float) -> float:
+    order = np.argsort(values)
+    cw = np.cumsum(weights[order])
+    return float(values[order][min(int(np.searchsorted(cw, q * cw[-1])), values.size - 1)])
 
 
-def arma11_variance(phi: float, theta: float) -> float:
-    """Variance of the ARMA(1,1) with unit innovations."""
-    return (1.0 + 2.0 * phi * theta + theta * theta) / (1.0 - phi * phi)
+def posterior(x: np.ndarray, D: np.ndarray | None, seed: int = 0) -> dict:
+    """The posterior over the model grid of the finite margins ``x`` (n,) with design ``D``:
+    ``grid`` (G, 4), ``weight`` (G,), ``variance`` (G,) of P(stable) under each model, ``q``
+    (P clipped to [1/2n, 1 - 1/2n]), ``best`` (index of the most likely model) and
+    ``threshold_factor``."""
+    n = x.size
+    p = float(np.mean(x < 0.0))
+    scale = float(np.median(np.abs(x)))
+    y = np.arcsinh(x / scale) if scale > 0 else x       # monotone, keeps the sign: tames the tails
+    fitted, resid, X = _residual_model(y, D)
+    X = _full_rank(X)
+    u = normal_scores(resid)
+    thresholds = _score_of(resid, -fitted)               # stable <=> resid < -fitted <=> u < threshold
+    grid = model_grid(n)
+    ts, ss, tl, sl = grid.T
+    loglik, _ = reml_loglik(u, X, ts, ss, tl, sl)
+    lw = loglik + np.log(model_prior(grid))
+    w = np.exp(lw - lw.max())
+    w /= w.sum()
+    q = min(max(p, 0.5 / n), 1.0 - 0.5 / n)
+    var_common = mean_indicator_variance(two_scale_acf(ts, ss, tl, sl, n), q)
+    best = int(np.argmax(lw))
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x10A6]))
+    sims = _simulate(ts[best], ss[best], tl[best], sl[best], n, MC_DRAWS, rng)
+    het = float(np.var((sims < thresholds[None, :]).mean(axis=1), ddof=1))
+    common = float(np.var((sims < special.ndtri(q)).mean(axis=1), ddof=1))
+    factor = het / common if common > 0 else 1.0
+    V = np.minimum(var_common * factor, q * (1.0 - q))
+    return {"grid": grid, "weight": w, "variance": V, "q": q, "best": best, "threshold_factor": factor}
 
 
 def long_run(margins, *, level: float = 0.95, seed: int = 0, design: np.ndarray | None = None) -> LongRun:
@@ -267,44 +399,31 @@ def long_run(margins, *, level: float = 0.95, seed: int = 0, design: np.ndarray 
     applications) are left out and their neighbours become adjacent. ``design`` (n, k):
     covariates of the applications that every repetition of the procedure would share
     (:func:`design_features`); their effect on the margins is part of the procedure, not
-    of its sampling uncertainty, and is regressed out before the dependence is modelled.
+    of its sampling uncertainty.
     """
     x = np.asarray(margins, dtype=np.float64).ravel()
     keep = np.isfinite(x)
     x = x[keep]
     n = int(x.size)
     p = float(np.mean(x < 0.0)) if n else float("nan")
+    nan = float("nan")
     if n < MIN_APPLICATIONS:
-        return LongRun(p, float("nan"), float("nan"), float("nan"), level, n, float("nan"), (float("nan"),) * 2,
-                       float("nan"), 1.0, False, f"fewer than {MIN_APPLICATIONS} usable applications")
-    D = None if design is None else np.asarray(design, dtype=np.float64)[keep]
-    scale = float(np.median(np.abs(x)))
-    y = np.arcsinh(x / scale) if scale > 0 else x       # monotone, keeps the sign: tames the tails
-    fitted, resid, _ = _residual_model(y, D)
-    u = normal_scores(resid)
-    (phi,), (theta,) = whittle_arma11(u[None, :])
-    rho = arma11_acf(phi, theta, n)
-    thresholds = _score_of(resid, -fitted)               # stable <=> resid < -fitted <=> u < threshold
-    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x10A6]))
-    var = _mc_variance(phi, theta, thresholds, rng)
-    # the fit underestimates persistence in a short series: correct the variance it implies by the
-    # mean ratio observed when the same fit is applied to series simulated from the fitted model
-    q = min(max(p, 0.5 / n), 1.0 - 0.5 / n)
-    sims = _simulate(phi, theta, n, BIAS_DRAWS, rng)
-    if D is not None and D.size:
-        X = np.column_stack([np.ones(n), D])
-        sims = sims - (sims @ np.linalg.pinv(X).T) @ X.T
-    phis, thetas = whittle_arma11(sims)
-    model_var = float(_variance(rho[None, :], q)[0])
-    refits = _variance(arma11_acf(phis, thetas, n), q)
-    refit = float(np.mean(refits))
-    factor = max(model_var / refit, 1.0) if refit > 0 else 1.0
-    roots = np.sqrt(np.maximum(refits, 0.0))
-    spread = float(np.std(roots) / np.mean(roots)) if np.mean(roots) > 0 else float("inf")
-    var = min(var * factor, q * (1.0 - q))
-    n_eff = float(q * (1.0 - q) / var) if var > 0 else float(n)
+        return LongRun(p, nan, nan, nan, level, n, nan, nan, available=False,
+                       reason=f"fewer than {MIN_APPLICATIONS} usable applications")
+    post = posterior(x, None if design is None else np.asarray(design, dtype=np.float64)[keep], seed)
+    V, w, q = post["variance"], post["weight"], post["q"]
+    ts, ss, tl, sl = post["grid"].T
+    best, factor = post["best"], post["threshold_factor"]
+    band = (math.sqrt(_weighted_quantile(V, w, 0.1)), math.sqrt(_weighted_quantile(V, w, 0.9)))
+    determined = bool(band[0] > 0 and band[1] / band[0] <= MAX_SE_BAND)
+    var = _weighted_quantile(V, w, SUMMARY_QUANTILE if determined else UPPER_QUANTILE)
     std = math.sqrt(var) if 0.0 < p < 1.0 else 0.0
-    lo, hi = wilson(p, n_eff, level)
-    memory = -1.0 / math.log(phi) if 0.0 < phi < 1.0 else 0.0
-    return LongRun(p, std, lo, hi, level, n, n_eff, (float(phi), float(theta)), memory, factor,
-                   se_spread=spread, determined=bool(spread <= MAX_SE_SPREAD))
+    half = float(special.ndtri(0.5 + level / 2.0)) * math.sqrt(var)
+    lo, hi = max(0.0, p - half), min(1.0, p + half)
+    n_eff = float(q * (1.0 - q) / var) if var > 0 else float(n)
+    share = w * sl
+    memory = _weighted_quantile(tl, share, 0.5) if share.sum() > 0 else 0.0
+    comps = {"short": [float(ts[best]) if ss[best] > 0 else 0.0, float(ss[best])],
+             "long": [float(tl[best]) if sl[best] > 0 else 0.0, float(sl[best])],
+             "scatter": float(max(0.0, 1.0 - ss[best] - sl[best]))}
+    return LongRun(p, std, lo, hi, level, n, n_eff, float(memory), comps, band, factor, determined=determined)

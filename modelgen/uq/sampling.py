@@ -8,10 +8,12 @@ dependent sequence of applications:
 * the long-run variance of a fitted model of the sequence (:mod:`.longrun`): it
   extrapolates the memory beyond what blocks can hold, at the price of a model.
 
-The headline interval is the **wider** of the two when the sequence determines the model
-(its standard error varies by at most 50 % between sequences re-simulated from the fitted
-model); otherwise the bootstrap, with words saying that memory the sequence cannot
-determine may make it too narrow. The summary says which and why.
+The headline interval is the **wider** of the two. When the sequence does not determine its
+own memory (the posterior of the model's standard error spans more than a factor
+``longrun.MAX_SE_BAND`` between its 10 % and 90 % quantiles) the model's interval is built
+from the upper (90 %) quantile instead, so the headline is not a narrow interval the data
+cannot back, and the words say that the memory is not determined. The summary says which
+and why.
 The standard error of the bootstrap at a range of fixed block lengths is kept as a
 diagnostic (:func:`se_by_block_length`): a curve that still rises at the longest blocks is
 memory comparable to the sequence, where the bootstrap alone understates the interval.
@@ -57,26 +59,27 @@ def interval(margins, boot: dict, meta: dict, level: float, seed: int = 0, desig
     model = longrun.long_run(margins, level=level, seed=seed, design=design)
     width_boot = boot["hi"] - boot["lo"]
     width_model = model.hi - model.lo if model.available else float("nan")
-    use_model = bool(model.available and model.determined and width_model > width_boot)
+    use_model = bool(model.available and width_model > width_boot)
     chosen = ({"lo": model.lo, "hi": model.hi, "std": model.std} if use_model
               else {"lo": boot["lo"], "hi": boot["hi"], "std": boot["std"]})
     if not model.available:
         why = f"block bootstrap only: no sequence model ({model.reason})"
-    elif not model.determined:
-        why = (f"block bootstrap; the sequence does not determine its own memory (the sequence model's standard "
-               f"error of {100 * model.std:.1f} pp varies by {100 * model.se_spread:.0f} % between re-simulated "
-               f"sequences), so memory longer than blocks of {meta['block_length']:g} may make this interval too "
-               f"narrow")
-    elif use_model:
-        why = (f"the sequence model is wider than the block bootstrap: its memory of {model.memory:.3g} "
-               f"applications (about {model.n_eff:.0f} effective independent applications out of {model.n}) "
-               f"is longer than blocks of {meta['block_length']:g} can hold")
     else:
-        why = (f"the block bootstrap (blocks of {meta['block_length']:g}) is at least as wide as the sequence "
-               f"model (memory {model.memory:.3g} applications, about {model.n_eff:.0f} effective independent "
-               f"applications out of {model.n})")
+        memory = (f"memory {model.memory:.3g} applications, about {model.n_eff:.0f} effective independent "
+                  f"applications out of {model.n}")
+        if use_model:
+            why = (f"the sequence model is wider than the block bootstrap (blocks of {meta['block_length']:g}): "
+                   f"{memory}")
+        else:
+            why = (f"the block bootstrap (blocks of {meta['block_length']:g}) is at least as wide as the sequence "
+                   f"model ({memory})")
+        if not model.determined:
+            why += (f"; NOT DETERMINED: the sequence does not determine its own memory (the model's standard error "
+                    f"lies between {100 * model.se_band[0]:.1f} and {100 * model.se_band[1]:.1f} pp, a factor "
+                    f"{model.se_spread:.1f}), so the model's interval uses the upper value")
     return {"level": float(level), "estimate": boot["estimate"], **{k: float(v) for k, v in chosen.items()},
             "from": "sequence model" if use_model else "block bootstrap", "why": why,
+            "determined": bool(model.available and model.determined),
             "bootstrap": {"lo": boot["lo"], "hi": boot["hi"], "std": boot["std"],
                           "method": meta["method"], "block_length": meta["block_length"]},
             "model": model.as_dict(), "se_by_block_length": se_by_block_length(margins, seed)}

@@ -539,7 +539,8 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
             ms.source = sources[n]
     _require_usable(studies, path)
     with stages.stage("statistics"):
-        design = longrun.design_features([a.normal_force for a in apps], [a.velocity for a in apps])
+        design = longrun.design_features([a.normal_force for a in apps], [a.velocity for a in apps],
+                                         [a.time for a in apps])
         summaries = {n: _summarise(ms, options, model_block_length(ms, options), design) for n, ms in studies.items()}
         for n, ms in studies.items():
             ms.summary = summaries[n]
