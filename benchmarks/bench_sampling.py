@@ -49,9 +49,10 @@ from pathlib import Path
 import numpy as np
 
 ACCEPT_RATIO = (0.8, 1.25)
-#: version of the stored design covariates (2: with the thermal history of the schedule); older stored runs
+#: version of the stored design covariates (2: with the thermal history of the schedule, 3: and its
+#: interactions with the load and speed); older stored runs
 #: are brought up to date with ``--redesign``
-DESIGN_VERSION = 2
+DESIGN_VERSION = 3
 ACCEPT_COVER = (0.90, 0.98)
 GENERATORS = {
     "default": {},
@@ -136,23 +137,32 @@ def _design(proc) -> np.ndarray:
 
 
 def redesign(store: Path, generator: str, seed: int, thermal: dict) -> None:
-    """Bring a stored run's design covariates to the current :func:`longrun.design_features`:
-    its own first seven columns (loads and speeds) are kept and the schedule's thermal-history
-    columns are appended from one procedure of the same generator regenerated in memory
-    (``thermal``, cached per generator): they depend on the seed only through the sensor
-    noise of force and speed (below 2e-4 in standardised units), and regenerating every
-    stored procedure would cost as much as the runs."""
+    """Bring a stored run's design covariates to the current :func:`longrun.design_features`.
+    Version 1 (loads and speeds only): its own seven columns are kept and the schedule's
+    thermal-history columns are appended from one procedure of the same generator regenerated
+    in memory (``thermal``, cached per generator): they depend on the seed only through the
+    sensor noise of force and speed (below 5e-4 in standardised units), and regenerating
+    every stored procedure would cost as much as the runs. Version 2: the interactions
+    (:func:`longrun.thermal_interactions`) are appended to its own columns."""
     from modelgen.data.synth import generate
+
+    from modelgen.uq import longrun
 
     path = store / f"{generator}-{seed}.npz"
     arrays = dict(np.load(path))
-    if generator not in thermal:
-        thermal[generator] = _design(generate(seed=seed, procedure=procedure(generator)))
-    full = thermal[generator]
+    version = int(arrays.get("design_version", 1))
     old = arrays["design"]
-    if old.shape[1] + 4 != full.shape[1] or old.shape[0] != full.shape[0]:
-        raise SystemExit(f"{path}: stored design {old.shape} does not match the current {full.shape}; --run it anew")
-    arrays["design"] = np.column_stack([old, full[:, old.shape[1]:]])
+    if version == 1:
+        if generator not in thermal:
+            thermal[generator] = _design(generate(seed=seed, procedure=procedure(generator)))
+        full = thermal[generator]
+        if old.shape[0] != full.shape[0] or old.shape[1] != 7:
+            raise SystemExit(f"{path}: stored design {old.shape} does not match the current {full.shape}; "
+                             f"--run it anew")
+        old = np.column_stack([old, full[:, 7:11]])
+    elif old.shape[1] != 11:
+        raise SystemExit(f"{path}: stored design {old.shape} is not version {version}'s; --run it anew")
+    arrays["design"] = longrun.thermal_interactions(old, list(longrun.DESIGN_COLUMNS))
     arrays["design_version"] = np.array(DESIGN_VERSION)
     np.savez(path, **arrays)
 

@@ -73,8 +73,10 @@ def test_thermal_history_follows_the_pauses():
     assert raw[0, 1:].tolist() == [0.0, 0.0, 0.0]
     assert np.all(raw[1, 1:] > raw[2, 1:]) and np.all(raw[2, 1:] >= 0)
     D = longrun.design_features(force, speed, time)
-    assert D.shape == (3, 3)                # work is constant: dropped; the three heat columns stay
-    assert np.all(D[1] > D[2]) and np.all(D[2] > D[0])
+    # loads, speeds and work are constant: dropped; the three heat columns and their squares stay
+    assert D.shape == (3, 6)
+    assert np.all(D[1, :3] > D[2, :3]) and np.all(D[2, :3] > D[0, :3])
+    np.testing.assert_allclose(D[:, 3:], stats.zscore(D[:, :3] ** 2, axis=0), atol=1e-12)
 
 
 def _ar1_plus_noise(rng, n, tau, share):
@@ -86,7 +88,7 @@ def _ar1_plus_noise(rng, n, tau, share):
 @pytest.mark.parametrize("tau, share, n", [(None, 0.0, 300), (15.0, 0.6, 300), (100.0, 0.3, 461)])
 def test_standard_error_is_calibrated_on_sequences_with_known_memory(monkeypatch, tau, share, n):
     """Spread of P over 40 independent sequences against the mean reported standard error: with
-    40 sequences the ratio is known to about +-11 %. The reported value is the posterior 70 %
+    40 sequences the ratio is known to about +-11 %. The reported value is the posterior 75 %
     quantile, conservative where the memory is visible (about 0.7 for tau = 15), so the band is
     [0.55, 1.4]: it fails a wrong variance (the iid formula is off by a factor 2.5 for tau = 15
     and by more than 3 for a memory of 100 applications in 461, the drift of ``bench_sampling``)."""
@@ -154,7 +156,7 @@ def test_a_sequence_that_cannot_tell_its_memory_says_so_and_is_not_narrow(monkey
     """A weak slow component (memory 200 applications, 10 % of the variance, in 461): on this
     draw the posterior standard error spans a factor of about 3.8 between its 10 % and 90 %
     quantiles. With the rule at 3 the model is not determined, reports the upper (90 %) value
-    instead of the 70 % one, and the words say so; at the shipped rule (4) it is determined."""
+    instead of the 75 % one, and the words say so; at the shipped rule (4) it is determined."""
     x = _ar1_plus_noise(np.random.default_rng(3), 461, 200.0, 0.1) - 0.2
     shipped = longrun.long_run(x)
     assert shipped.determined and 3.0 < shipped.se_spread <= longrun.MAX_SE_BAND

@@ -75,7 +75,7 @@ SHARE_STEP = 0.1
 #: outweigh "no long memory" whenever the record cannot exclude them
 NO_LONG_MEMORY = 0.7
 #: the posterior quantile of Var(P) that is reported
-SUMMARY_QUANTILE = 0.7
+SUMMARY_QUANTILE = 0.75
 #: posterior 90 % / 10 % quantile of the standard error above this: the memory is not determined,
 #: and the reported variance is the posterior's UPPER_QUANTILE quantile
 MAX_SE_BAND = 4.0
@@ -277,8 +277,9 @@ def design_features(normal_force: list, velocity: list, time: list | None = None
     (pressure steps); with ``time``, also the log of the application's work ``int F |v| dt``
     and, per cooling time constant in ``COOLING_TIMES``, the log of the work of all earlier
     applications decayed by the time since each ended (the schedule's thermal history, which
-    every repetition shares). Non-finite entries become the column mean; constant columns are
-    dropped; columns are standardised.
+    every repetition shares), with their products with the log force and speed and their
+    squares (:func:`thermal_interactions`). Non-finite entries become the column mean;
+    constant columns are dropped; columns are standardised.
     """
     rows, work, t0, t1 = [], [], [], []
     for i, (f, v) in enumerate(zip(normal_force, velocity)):
@@ -309,7 +310,30 @@ def design_features(normal_force: list, velocity: list, time: list | None = None
     keep = (np.ptp(X, axis=0) > 1e-9 * np.maximum(1.0, np.abs(X).max(axis=0)) if len(rows)
             else np.zeros(width, bool))
     X = X[:, keep]
-    return (X - X.mean(axis=0)) / X.std(axis=0) if X.shape[1] else X
+    X = (X - X.mean(axis=0)) / X.std(axis=0) if X.shape[1] else X
+    return thermal_interactions(X, [name for name, k in zip(DESIGN_COLUMNS, keep) if k])
+
+
+#: names of the design columns before the interactions (the last four only with the times)
+DESIGN_COLUMNS = ("log_force", "log_speed", "log_force^2", "log_speed^2", "log_force*log_speed", "speed_change",
+                  "force_range", "log_work") + tuple(f"heat_{tc:g}s" for tc in COOLING_TIMES)
+
+
+def thermal_interactions(X: np.ndarray, names: list) -> np.ndarray:
+    """``X`` (standardised columns ``names``) with each carried-heat column's products with the log
+    force and the log speed and its square appended (how the thermal state acts depends on the
+    load), all columns standardised; ``X`` unchanged when it holds no heat column."""
+    heat = [i for i, name in enumerate(names) if name.startswith("heat_")]
+    if not heat:
+        return X
+    extra = []
+    for other in ("log_force", "log_speed"):
+        if other in names:
+            extra += [X[:, i] * X[:, names.index(other)] for i in heat]
+    extra += [X[:, i] ** 2 for i in heat]
+    E = np.column_stack(extra)
+    E = E[:, np.ptp(E, axis=0) > 1e-9]
+    return np.column_stack([X, (E - E.mean(axis=0)) / E.std(axis=0)]) if E.shape[1] else X
 
 
 def _thermal_history(work: np.ndarray, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
