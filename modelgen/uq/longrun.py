@@ -24,8 +24,8 @@ up to its block length; here the dependence is *modelled*:
    of a mean.
 3. **Restricted likelihood** (REML) of every grid model by the Kalman filter, the design's
    regression coefficients integrated out (so the low frequencies the regression absorbs
-   count against the memory), the scale profiled. REML removes most of the downward
-   small-sample bias of ordinary least squares or Whittle fits for persistent series.
+   count against the memory), the scale profiled. REML has a smaller downward small-sample
+   bias of the persistence than least-squares or Whittle fits (Cheang & Reinsel 2000).
 4. **Integration over the memory.** The grid models are weighted by likelihood x prior
    (uniform in each lag-1 coefficient and on the simplex of shares, with prior probability
    ``NO_LONG_MEMORY`` that there is no long component at all): the posterior of the memory,
@@ -45,8 +45,9 @@ up to its block length; here the dependence is *modelled*:
 
 The tuned constants (``NO_LONG_MEMORY``, ``SUMMARY_QUANTILE``, ``MAX_SE_BAND``) were chosen
 on seeds 0-19 of ``benchmarks/bench_sampling.py`` and are reported on seeds 100-119.
-A posterior-based t interval (Satterthwaite degrees of freedom of the posterior of
-``Var(P)``, 3-4 there) covered 100 % on those seeds and was not adopted.
+Posterior-based t intervals (degrees of freedom from the posterior spread of ``log Var(P)``,
+t quantiles 2.2-3.4; Satterthwaite's from that of ``Var(P)``, wider still) covered 100 % of
+the default, regime and independent seeds there and were not adopted.
 Seeded (the Monte Carlo of the threshold correction): identical numbers for one seed.
 """
 
