@@ -370,7 +370,7 @@ class OutputError(_LeastSquares):
             self.reason_ = "non-finite samples"
             return self
         self.smoothed_ = smoothed
-        self.u_ = inputs[:, self.nodes_] if inputs.size else np.zeros((0, self.nodes_.size))
+        self.u_ = self._grid_inputs(signals, inputs, stride)
         means = [block_means(raw[name], stride) for name in law.outputs]
         self.y_ = np.array([m for m, _ in means])
         present = np.array([c > 0 for _, c in means])
@@ -399,6 +399,29 @@ class OutputError(_LeastSquares):
             return self
         self._finish(signals)
         return self
+
+    def _grid_inputs(self, signals, inputs: np.ndarray, stride: int) -> np.ndarray:
+        """The inputs on the comparison grid (n_u, n_nodes): with ``stride`` > 1 the means of
+        the *raw* input over the same windows as the outputs' means (:func:`block_means`;
+        the quadratic smoothing where a window has no sample), else the smoothed input.
+
+        Both choices matter for the estimate, not only for its standard error: the smoothed
+        input blurs a velocity step over ``tau_inputs`` and the law's simulated transient
+        then misses the measured one, and a point sample of the input beside a window mean of
+        the output misses the curvature inside the window. Either misfit is the same in every
+        repetition of the measurement, so no noise-based standard error covers it, yet it
+        moves the parameters (velocity steps of rate-and-state friction: a, b off by about
+        one standard error). The window mean of the raw input carries its sensor noise
+        reduced by the window, which is small against the output's."""
+        if not inputs.size:
+            return np.zeros((0, self.nodes_.size))
+        if stride <= 1:
+            return inputs[:, self.nodes_]
+        out = np.empty((inputs.shape[0], self.nodes_.size))
+        for i, name in enumerate(self.law.inputs):
+            mean, count = block_means(signals.raw(self.law.column(name)), stride)
+            out[i] = np.where(count > 0, mean, inputs[i, self.nodes_])
+        return out
 
     def _extra0(self) -> np.ndarray:
         """Free initial states start at the first averaged value of the output of the same
