@@ -164,3 +164,27 @@ def test_unmeasured_states_start_free_by_default():
     assert est.casadi_.free_states == ("theta",)
     theta0 = est.solution_.theta[len(est.transform_.names):][0]
     assert theta0 == pytest.approx(proc.truth["state_theta"][0][0], rel=0.2)
+
+
+def test_output_error_on_noise_free_velocity_steps_finds_the_truth():
+    """Without noise an output-error fit of velocity steps must find the generator's own
+    parameters: a misfit that is the same in every repetition (the inputs on the comparison
+    grid blurred by the smoothing, or point samples beside window means of the output)
+    moves the estimate, and no noise-based standard error covers it. Velocity-strengthening
+    rate-and-state (b = -0.006), 12 s of steps 0.3-2.5 m/s. Measured: a 0.2-0.6 %, b
+    0.2-1.5 %, D_c 0.6-1.8 % (the smoothed, point-sampled inputs: a 7 %, b 13 %, D_c 18 %,
+    about one standard error of the noisy fit)."""
+    from lawdata import law_procedure
+
+    from modelgen.identify.fit import fit_application, prepare
+
+    apps, truth = law_procedure("hoffmann_ratestate", "steps", n_apps=3, seed=21, duration=12.0,
+                                nominal={"b": -0.006}, speeds=(0.3, 0.6, 1.0, 1.6, 2.5), fixed=("v_0",),
+                                scatter=0.05, noise_scale=0.0)
+    law = prepare(registry.model("hoffmann_ratestate").law)
+    fits = [fit_application(a, law) for a in apps]
+    assert all(f.status == "ok" for f in fits)
+    for name, tol in (("mu_0", 1e-3), ("a", 0.015), ("b", 0.03), ("D_c", 0.04)):
+        est = np.array([f.params[name] for f in fits])
+        rel = np.abs(est - truth[name]) / np.abs(truth[name])
+        assert np.all(rel < tol), (name, rel)

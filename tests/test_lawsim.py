@@ -223,5 +223,5 @@ def test_undeclared_sign_is_fitted_through_zero():
     b = np.array([f.params["b"] for f in fits])
     se = np.array([np.sqrt(np.diag(f.covariance))[law.params.index("b")] for f in fits])
     assert np.all(b < 0)
-    # measured: within 0.1, 3.0 and 1.2 standard errors of the truth
+    # measured: within 0.5, 1.9 and 2.3 standard errors of the truth
     assert np.all(np.abs(b - truth["b"]) < 4 * se), (b, truth["b"], se)
