@@ -330,9 +330,14 @@ def blas_threads(limit):
     """A context holding BLAS at ``limit`` threads (None: leave the library's setting)."""
     if limit is None:
         return contextlib.nullcontext()
-    from threadpoolctl import threadpool_limits
+    if not _CONTROLLER:  # one scan of the loaded libraries per process (a scan reads /proc: ~2 ms)
+        from threadpoolctl import ThreadpoolController
 
-    return threadpool_limits(limits=int(limit), user_api="blas")
+        _CONTROLLER.append(ThreadpoolController())
+    return _CONTROLLER[0].limit(limits=int(limit), user_api="blas")
+
+
+_CONTROLLER: list = []
 
 
 # --------------------------------------------------------------------------- accuracy

@@ -247,6 +247,10 @@ class ReducedEvaluator(MatrixEvaluator):
         #: threads over blocks of sets (each block one batched LAPACK call); results do not
         #: depend on it. Use 1 inside multi-process executors.
         self.threads = 2
+        #: False: the previous assembly (a batched solve with the projected mass per set, its
+        #: singularity by an SVD per set), kept as the reference of :meth:`_first_order`
+        self.fast = True
+        self._mass: dict = {}
 
     def __repr__(self):
         return f"<modelgen evaluator {self.model.name!r} backend='reduced' d={self.d}>"
@@ -373,6 +377,77 @@ class ReducedEvaluator(MatrixEvaluator):
             A[:, 2 * d:, 2 * d:] = law.A
         return A, self._singular_mass(M)
 
+    def _premultiplied(self, key: np.ndarray):
+        """For the mass coefficients ``key`` (n_M,): None if the projected mass is singular,
+        else ``(-M_r^{-1} K_k, -M_r^{-1} D_k)`` flattened to (n_K, d*d), (n_D, d*d) and the
+        force rows ``M_r^{-1} g_k`` (n_g, d) (cached: the mass rarely depends on the set)."""
+        token = key.tobytes()
+        if token not in self._mass:
+            d = self.d
+            M = np.einsum("k,kij->ij", key, self.terms["M"]) if key.size else np.zeros((d, d))
+            if self._singular_mass(M[None])[0]:
+                value = None
+            else:
+                Minv = np.linalg.inv(M)
+                value = tuple(-(Minv @ self.terms[k]).reshape(-1, d * d) for k in ("K", "D"))
+                if self.system.coupled:
+                    data, _ = self.vector_terms["force"]
+                    value += (data @ Minv.T,)
+            if len(self._mass) > 64:
+                self._mass.clear()
+            self._mass[token] = value
+        return self._mass[token]
+
+    def _first_order(self, op, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """As :meth:`_state_matrices` for the valid sets, without a solve per set: the
+        first-order matrix ``A`` from the terms premultiplied by ``M_r^{-1}`` once per
+        distinct mass (one matrix product over the sets of each); invalid sets give zeros.
+        Falls back to :meth:`_state_matrices` when the mass differs from set to set."""
+        N, d, ns = c.shape[1], self.d, self.n_states
+        valid = np.flatnonzero(op.valid)
+        cM = c[self.slices["M"]][:, valid]
+        keys, inverse = (np.unique(cM.T, axis=0, return_inverse=True) if valid.size
+                         else (np.zeros((0, cM.shape[0])), np.zeros(0, int)))
+        if keys.shape[0] > max(4, valid.size // 16):
+            return self._state_matrices(op, c)
+        inverse = np.reshape(inverse, -1)
+        m = 2 * d + ns
+        A = np.zeros((N, m, m))
+        A[:, :d, d:2 * d] = np.eye(d)
+        singular = np.zeros(N, dtype=bool)
+        law = op.law
+        for g, key in enumerate(keys):
+            rows = valid[inverse == g]
+            pre = self._premultiplied(np.ascontiguousarray(key))
+            if pre is None:
+                singular[rows] = True
+                continue
+            cr = c[:, rows]
+            A[rows, d:2 * d, :d] = (cr[self.slices["K"]].T @ pre[0]).reshape(-1, d, d)
+            A[rows, d:2 * d, d:2 * d] = (cr[self.slices["D"]].T @ pre[1]).reshape(-1, d, d)
+            if self.system.coupled:
+                def rows_of(key):
+                    data, where = self.vector_terms[key]
+                    return cr[where].T @ data
+
+                inputs = self.system.spec.law.inputs
+                n = rows.size
+                Nr = np.stack([rows_of((q, "displacement")) for q in inputs], axis=1) if inputs else \
+                    np.zeros((n, 0, d))
+                Sr = np.stack([rows_of((q, "velocity")) for q in inputs], axis=1) if inputs else np.zeros((n, 0, d))
+                _, where = self.vector_terms["force"]
+                h = cr[where].T @ pre[2]  # M_r^{-1} g per set (n, d)
+                c_u = law.c_u[rows][:, None, :]
+                A[rows, d:2 * d, :d] += h[:, :, None] * (c_u @ Nr)
+                A[rows, d:2 * d, d:2 * d] += h[:, :, None] * (c_u @ Sr)
+                if ns:
+                    A[rows, d:2 * d, 2 * d:] = h[:, :, None] * law.c_s[rows][:, None, :]
+                    B = law.B[rows]
+                    A[rows, 2 * d:, :d] = B @ Nr
+                    A[rows, 2 * d:, d:2 * d] = B @ Sr
+                    A[rows, 2 * d:, 2 * d:] = law.A[rows]
+        return A, singular
+
     @staticmethod
     def _singular_mass(M: np.ndarray) -> np.ndarray:
         with np.errstate(all="ignore"):
@@ -398,7 +473,8 @@ class ReducedEvaluator(MatrixEvaluator):
 
     def _chunk(self, P) -> list[np.ndarray]:
         op = self.system.operating_point(P)
-        A, singular = self._state_matrices(op, self.system.coefficients(P, op))
+        c = self.system.coefficients(P, op)
+        A, singular = self._first_order(op, c) if self.fast else self._state_matrices(op, c)
         singular = singular & op.valid
         ok = op.valid & ~singular
         lam = np.full((P.shape[1], A.shape[1]), np.nan + 0j)
