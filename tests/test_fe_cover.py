@@ -19,6 +19,7 @@ import scipy.linalg
 import scipy.sparse as sp
 
 import modelgen
+import modelgen.paths  # noqa: F401  (modelgen.paths.models_dir below)
 from modelgen.cli import main
 from modelgen.fe import cea
 from modelgen.fe.cea import CEAOptions, in_region, solve_region

@@ -88,6 +88,10 @@ SAFETY = 10.0
 ETA_FLOOR = 1e-15
 #: condition numbers are computed where |Re λ| <= CANDIDATE * eta * |λ|
 CANDIDATE = 1e8
+#: a shift on the centre line of a tall band aims at a trusted disc of this many half-widths
+BAND_RADIUS = 1.5
+#: eigenvalues requested beyond the density estimate (the density varies along the band)
+DENSITY_SAFETY = 1.25
 
 
 @dataclass(frozen=True)
@@ -95,7 +99,7 @@ class CEAOptions:
     """Knobs of the region solver (defaults suit FE brake models of 10^3-10^5 DOF).
 
     ``per_shift``: eigenvalues requested per shift (k); ``krylov``: Arnoldi basis size
-    (ncv; default ``max(2k + 1, 40)``); ``tol``: ARPACK relative tolerance;
+    (ncv; default :func:`krylov_size`); ``tol``: ARPACK relative tolerance;
     ``max_shifts``: shift budget per parameter set; ``max_per_shift``: upper bound for k
     when a shift is re-solved; ``residual_tol``: backward-error filter; ``dense_below``:
     largest linearisation solved densely; ``seed``: start vector (results are reproducible);
@@ -485,6 +489,16 @@ def _factor(pencil: _Pencil, sigma: complex, options: CEAOptions, step: float):
                     "(a DOF or a combination of DOFs without mass, damping or stiffness)", source="matrices")
 
 
+def krylov_size(k: int) -> int:
+    """ARPACK's basis size (ncv) for ``k`` eigenvalues: ``max(2k + 1, 40)`` up to k = 48, else
+    ``3k``. Measured: on M0 (18 eigenvalues below 6.4 kHz) k = 24 with ncv = 49 is the
+    fastest (ncv = 96: 1.4x slower); on the 40 400-DOF strip (about 2.6 eigenvalues per rad/s
+    near 800 Hz) k = 24 with ncv = 49 had not converged after 8 minutes, while k = 60 with
+    ncv = 180 converged in one Krylov pass (181 solves, 8 s): a crowded spectrum needs a
+    basis well beyond 2k."""
+    return max(2 * k + 1, 40) if k <= 48 else 3 * k
+
+
 def _shift_solve(pencil: _Pencil, sigma: complex, k: int, options: CEAOptions, step: float = 1e-7) -> _Shift:
     n = pencil.n
     lu, sigma = _factor(pencil, sigma, options, step)
@@ -500,7 +514,7 @@ def _shift_solve(pencil: _Pencil, sigma: complex, k: int, options: CEAOptions, s
 
     size = 2 * n
     k = min(k, size - 2)
-    ncv = min(max(options.krylov or max(2 * k + 1, 40), k + 2), size)    # ARPACK: k + 1 < ncv <= size
+    ncv = min(max(options.krylov or krylov_size(k), k + 2), size)    # ARPACK: k + 1 < ncv <= size
     rng = np.random.default_rng(options.seed)
     v0 = rng.standard_normal(size) + 1j * rng.standard_normal(size)
     operator = sla.LinearOperator((size, size), matvec=apply, dtype=complex)
@@ -589,6 +603,31 @@ def _band_gap(rect, shifts) -> tuple[float, float] | None:
     return (low, y1) if low < y1 else None
 
 
+def line_density(shifts) -> float:
+    """Eigenvalues per unit length of the band found so far: per shift with a finite
+    trusted disc, the eigenvalues inside it (``Im >= 0``) over its diameter ``2ρ``; the
+    largest of the last three (densities grow with frequency in FE models)."""
+    values = [np.count_nonzero(np.abs(s.lam - s.sigma) < s.radius) / (2.0 * s.radius)
+              for s in shifts if 0 < s.radius < np.inf]
+    return float(max(values[-3:])) if values else 0.0
+
+
+def _band_k(shifts, half, options) -> tuple[int, float | None]:
+    """``(k, predicted radius)`` for a shift on the centre line of a tall band: enough
+    eigenvalues, from the density already found (:func:`line_density`), for a trusted disc
+    of :data:`BAND_RADIUS` times the band's half-width (each shift then covers the full
+    width over ``2 sqrt(1.5² - 1) = 2.2`` half-widths of height); ``options.per_shift``
+    when that is already enough (radius None: predict from the discs so far)."""
+    delta = line_density(shifts)
+    if delta <= 0:
+        return options.per_shift, None
+    wanted = int(np.ceil(DENSITY_SAFETY * delta * 2.0 * BAND_RADIUS * half))
+    if wanted <= options.per_shift:
+        return options.per_shift, None
+    k = min(wanted, options.max_per_shift)
+    return k, k / (DENSITY_SAFETY * 2.0 * delta)
+
+
 def _next_shift(gaps, shifts, rect, centre_re, tall, options):
     """The next shift and its k (see module doc); ``(None, None)`` when the budget is spent."""
     x0, x1, y0, y1 = rect
@@ -596,6 +635,10 @@ def _next_shift(gaps, shifts, rect, centre_re, tall, options):
     predicted = float(np.median(resolved)) if resolved else 0.25 * max(x1 - x0, y1 - y0)
     half = 0.5 * (x1 - x0)
     band = _band_gap(rect, shifts) if tall else None
+    k_next = options.per_shift
+    if tall:
+        k_next, radius = _band_k(shifts, half, options)
+        predicted = predicted if radius is None else radius
     if band is not None and predicted > 1.05 * half:
         reach = np.sqrt(predicted ** 2 - half ** 2)
         low, high = band
@@ -607,8 +650,8 @@ def _next_shift(gaps, shifts, rect, centre_re, tall, options):
     if nearest.radius == 0 or abs(nearest.sigma - sigma) < 0.1 * nearest.radius:
         if nearest.k >= options.max_per_shift:
             return None, None
-        return nearest.sigma, min(2 * nearest.k, options.max_per_shift)
-    return sigma, options.per_shift
+        return nearest.sigma, min(2 * max(nearest.k, k_next), options.max_per_shift)
+    return sigma, k_next
 
 
 

@@ -426,7 +426,7 @@ class ReducedEvaluator(MatrixEvaluator):
             A[rows, d:2 * d, :d] = (cr[self.slices["K"]].T @ pre[0]).reshape(-1, d, d)
             A[rows, d:2 * d, d:2 * d] = (cr[self.slices["D"]].T @ pre[1]).reshape(-1, d, d)
             if self.system.coupled:
-                def rows_of(key):
+                def rows_of(key, cr=cr):
                     data, where = self.vector_terms[key]
                     return cr[where].T @ data
 
