@@ -106,10 +106,32 @@ def full_solve(model, repeat: int) -> dict:
             "evaluator": full}
 
 
-def speed_reduction(model, full, repeat: int) -> dict:
+def per_point_times(reduced, repeat: int, batch: int = 40) -> dict:
+    """Median seconds of one set per call and per set of a batch, for the evaluator as it is
+    and for its previous assembly (``fast = False``, the reference), in the same run."""
+    one = {"Omega": 4 * PI}
+    points = {"Omega": np.linspace(2 * PI, 8 * PI, batch)}
+    out = {}
+    for name, fast in (("now", True), ("reference", False)):
+        reduced.fast = fast
+        reduced.eigenvalues(one, REGION)  # warm
+        out[name] = {"one": statistics.median(timed(lambda: reduced.eigenvalues(one, REGION))[0]
+                                              for _ in range(max(repeat, 5))),
+                     "batched": statistics.median(timed(lambda: reduced.eigenvalues(points, REGION))[0]
+                                                  for _ in range(repeat)) / batch}
+    reduced.fast = True
+    a = reduced.all_eigenvalues(points)
+    reduced.fast = False
+    b = reduced.all_eigenvalues(points)
+    reduced.fast = True
+    out["agree"] = max(float(np.abs(x - y).max() / np.abs(y).max()) for x, y in zip(a, b))
+    return out
+
+
+def speed_reduction(model, full, repeat: int, compress_tol: float = 1e-5) -> dict:
     def build():
         first = model.reduced({"Omega": [2 * PI, 5 * PI, 8 * PI]}, REGION)
-        return first, first.compressed({"Omega": np.linspace(2 * PI, 8 * PI, 7)}, tol=1e-6)
+        return first, first.compressed({"Omega": np.linspace(2 * PI, 8 * PI, 7)}, tol=compress_tol)
 
     t_reduce, (first, reduced) = timed(build)
     basis = first.basis
@@ -132,9 +154,75 @@ def speed_reduction(model, full, repeat: int) -> dict:
                                     for _ in range(repeat)) / 40
     print(f"  reduced time per point {1e3 * per_point:.1f} ms (d = {reduced.d}; {1e3 * plain_point:.1f} ms at "
           f"d = {first.d}; batch of 40, {reduced.threads} threads)")
+    times = per_point_times(reduced, repeat)
+    now, ref = times["now"], times["reference"]
+    print(f"  one point per call (d = {reduced.d}, second level tol {compress_tol:g}): {1e3 * now['one']:.2f} ms "
+          f"(previous assembly {1e3 * ref['one']:.2f} ms, ratio {ref['one'] / now['one']:.2f}); batched "
+          f"{1e3 * now['batched']:.2f} ms per point (previous {1e3 * ref['batched']:.2f} ms); eigenvalues of the two "
+          f"agree to {times['agree']:.1e} relative")
     return {"time": t_reduce, "reduced": reduced, "first": first, "error": max(c["error"] for c in checks),
             "same": all(c["stable_full"] == c["stable_reduced"] and not c["missing"] for c in checks),
-            "per_point": per_point}
+            "per_point": per_point, "times": times}
+
+
+def dynamic_law_sets(repeat: int, n_sets: int = 2000) -> dict:
+    """Per-set cost of the reduced model of the shipped example with Ostermeyer's dynamic law
+    (pad on a strip, 220 DOF, law states bordered): ``n_sets`` sets over Omega and the law's
+    beta, now and with the previous assembly (``fast = False``), in the same run."""
+    import modelgen
+    from modelgen.fe.example import write_example
+
+    paths = write_example(tempfile.mkdtemp(prefix="bench_fe_law_"))
+    model = modelgen.load_model(paths["ostermeyer"])
+    reduced = model.reduced({"Omega": [40.0, 60.0, 80.0], "beta": [1500.0, 2500.0]})
+    rng = np.random.default_rng(0)
+    sets = {"Omega": rng.uniform(40.0, 80.0, n_sets), "beta": rng.uniform(1500.0, 2500.0, n_sets)}
+    out = {}
+    for name, fast in (("now", True), ("reference", False)):
+        reduced.fast = fast
+        out[name] = statistics.median(timed(lambda: reduced.eigenvalues(sets))[0] for _ in range(repeat)) / n_sets
+    reduced.fast = True
+    a = reduced.all_eigenvalues({k: v[:200] for k, v in sets.items()})
+    reduced.fast = False
+    b = reduced.all_eigenvalues({k: v[:200] for k, v in sets.items()})
+    reduced.fast = True
+    agree = max(float(np.abs(x - y).max() / np.abs(y).max()) for x, y in zip(a, b))
+    print(f"\ndynamic law (Ostermeyer, example pad on strip, n = {model.system.n}, reduced d = {reduced.d}, "
+          f"{reduced.size} first-order states): {1e3 * out['now']:.3f} ms per set over {n_sets} sets (previous "
+          f"assembly {1e3 * out['reference']:.3f} ms, ratio {out['reference'] / out['now']:.2f}); agree to "
+          f"{agree:.1e}")
+    return {**out, "agree": agree, "d": reduced.d}
+
+
+def strip_band(seconds_budget: float = 600.0) -> dict:
+    """The example writer at 40 400 DOF (n_disc = 20000, n_pad = 200): the number of
+    eigenvalues below 800 Hz by inertia (Sylvester: negative pivots of the symmetric
+    K - w^2 M, friction and gyroscopic terms left out) and the CEA of a sub-band
+    (-30 < Re < 0, 4950 < Im < 5026.5 rad/s) with the density-driven shifts."""
+    import scipy.sparse.linalg as sla
+
+    import modelgen
+    from modelgen.fe.cea import CEAOptions
+    from modelgen.fe.example import matrices, write_example
+
+    mats = matrices(20000, 200)
+    K = (mats["K0"] + 60.0 ** 2 * mats["KG"]).tocsc()
+
+    def below(w):
+        lu = sla.splu((K - w * w * mats["M"]).tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                      options={"SymmetricMode": True})
+        return int((lu.U.diagonal() < 0).sum())
+
+    counts = {hz: below(2 * PI * hz) for hz in (400, 800)}
+    paths = write_example(tempfile.mkdtemp(prefix="bench_fe_strip_"), n_disc=20000, n_pad=200)
+    model = modelgen.load_model(paths["coulomb"])
+    band = (-30.0, 0.0, 4950.0, 5026.5)
+    t, r = timed(lambda: model.evaluator(options=CEAOptions(max_per_shift=400)).solve({}, band)[0])
+    print(f"\n40 400-DOF strip: {counts[400]} eigenvalues below 400 Hz, {counts[800]} below 800 Hz (inertia of "
+          f"K - w^2 M); sub-band {band}: {r.eigenvalues.size} eigenvalues in {t:.1f} s, "
+          f"{'complete' if r.complete else 'INCOMPLETE'} (coverage {100 * r.coverage:.1f} %), {len(r.shifts)} shifts, "
+          f"{r.factorizations} factorizations, {r.solves} solves")
+    return {"counts": counts, "time": t, "complete": r.complete, "n": r.eigenvalues.size}
 
 
 def stability_map_of(model, full, reduced, n: int, dimension: int, out: str | None) -> dict:
@@ -234,6 +322,11 @@ def main():
     ap.add_argument("--no-baseline", action="store_true", help="do not time the previous map pipeline")
     ap.add_argument("--study-range", action="store_true",
                     help="also run the study with Omega as an aleatory range [2 pi, 8 pi] (several minutes more)")
+    ap.add_argument("--compress-tol", type=float, default=1e-5,
+                    help="truncation of item 2's second-level POD (d = 85 at 1e-5, 106 at 1e-6)")
+    ap.add_argument("--dynamic-law", action="store_true", help="per-set cost of the Ostermeyer example's reduced model")
+    ap.add_argument("--strip", action="store_true",
+                    help="the 40 400-DOF example: eigenvalue count below 800 Hz and a sub-band's CEA (minutes)")
     args = ap.parse_args()
     folder = m0.locate()
     if folder is None:
@@ -246,12 +339,14 @@ def main():
     print(f"M0: n = {model.system.n}, matrices read and checked in {t_load:.2f} s")
 
     a = full_solve(model, args.repeat)
-    b = speed_reduction(model, a["evaluator"], args.repeat)
+    b = speed_reduction(model, a["evaluator"], args.repeat, args.compress_tol)
     c = stability_map_of(model, a["evaluator"], b["first"], args.map, args.map_dimension, args.out)
     base = None if args.no_baseline else baseline_map(model, a["evaluator"], args.map, args.map_dimension,
                                                       c["check"])
     d = None if args.skip_study else default_study(path)
     e = default_study(path, {"Omega": (2 * PI, 8 * PI)}) if args.study_range else None
+    f = dynamic_law_sets(args.repeat) if args.dynamic_law else None
+    g = strip_band() if args.strip else None
     end_load = load()
 
     speedup = a["time"] / b["per_point"]
@@ -276,7 +371,24 @@ def main():
          f"{c['error']:.1e}" + (f"; previous pipeline {base['total']:.1f} s (ratio {scratch / base['total']:.2f}), "
                                 f"error {base['error']:.1e}" if base else "")),
     ]
+    now, ref = b["times"]["now"], b["times"]["reference"]
+    rows += [
+        (now["one"] <= 0.015 and a["time"] / now["one"] >= 200,
+         f"one reduced point per call: {1e3 * now['one']:.2f} ms, {a['time'] / now['one']:.0f}x the full solve "
+         f"(<= 15 ms, >= 200x; previous assembly {1e3 * ref['one']:.2f} ms in this run)"),
+        (now["batched"] <= 0.005,
+         f"batched reduced points: {1e3 * now['batched']:.2f} ms each (<= 5 ms; previous "
+         f"{1e3 * ref['batched']:.2f} ms)"),
+    ]
+    if f is not None:
+        rows.append((f["now"] <= 0.002, f"dynamic-law reduced set: {1e3 * f['now']:.3f} ms (<= 2 ms; previous "
+                                        f"{1e3 * f['reference']:.3f} ms)"))
+    if g is not None:
+        rows.append((g["complete"], f"40 400-DOF strip: {g['counts'][800]} eigenvalues below 800 Hz (not 287); "
+                                    f"sub-band with {g['n']}: {'complete' if g['complete'] else 'INCOMPLETE'} in "
+                                    f"{g['time']:.0f} s"))
     if d is not None:
+        rows.append((d["time"] <= 30.0, f"FE study, default procedure: {d['time']:.0f} s (<= 30 s)"))
         rows.append((d["check"]["verdicts_agree"],
                      f"P(stable) of M0, default procedure, Coulomb, mu/mu_ref with mu_ref = 0.4 ASSUMED: "
                      f"{d['p']['nominal']:.4f} [{d['p']['min']:.4f}, {d['p']['max']:.4f}] (alpha = 0); reduced model "
