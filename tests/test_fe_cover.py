@@ -306,3 +306,37 @@ def test_an_unconnected_dof_is_named_in_one_line():
     for options in (SPARSE, CEAOptions()):
         with pytest.raises(UserError, match="DOF 3 .*no mass, damping or stiffness"):
             solve_region(M, D, K, (-300.0, 300.0, 0.0, 5000.0), options)
+
+
+def test_rounds_of_shifts_find_the_same_eigenvalues_wherever_they_run(example):
+    """``batch`` shifts per round: complete and equal to QZ; in this process and in two
+    worker processes bitwise the same (the executor decides where, not what)."""
+    from modelgen.uq.executor import make_executor
+
+    model = modelgen.load_model(example["coulomb"])
+    params = {"mu": 0.3}
+    reference = qz_region(*(X[0] for X in model.evaluator(options=SPARSE).matrices(params)), model.region)
+    one = model.evaluator(options=CEAOptions(dense_below=0, per_shift=8)).solve(params)[0]
+    rounds = CEAOptions(dense_below=0, per_shift=8, batch=3)
+    here = model.evaluator(options=rounds).solve(params)[0]
+    with make_executor(2) as executor:
+        there = model.evaluator(options=rounds).solve(params, executor=executor)[0]
+    for result in (one, here, there):
+        assert result.complete and discrepancy(result.eigenvalues, reference) <= 1e-8
+    assert len(here.shifts) > 3 and np.array_equal(here.eigenvalues, there.eigenvalues)
+    assert np.array_equal(here.shifts, there.shifts)
+
+
+def test_band_shifts_take_k_from_the_density_found():
+    """A band of half-width 10 with eigenvalues every 0.5 along Im: 2 per unit, so a disc of
+    1.5 half-widths (radius 15) needs 1.25 * 2 * 30 = 75 eigenvalues."""
+    from modelgen.fe.cea import _band_k, _Shift, krylov_size, line_density
+
+    lam = 0.5j * np.arange(1, 41) + 100j       # 40 eigenvalues, 0.5 apart, around sigma = 110i
+    shift = _Shift(110j, 40, lam, np.zeros((1, 40)), np.zeros(40), 10.0, 0, 0)
+    inside = np.count_nonzero(np.abs(lam - 110j) < 10.0)
+    assert line_density([shift]) == pytest.approx(inside / 20.0)
+    k, radius = _band_k([shift], 10.0, CEAOptions())
+    assert k == int(np.ceil(1.25 * inside / 20.0 * 2 * 15.0)) and radius == pytest.approx(k / (1.25 * 2 * inside / 20))
+    assert _band_k([shift], 1.0, CEAOptions())[0] == 24      # a sparse band keeps per_shift
+    assert krylov_size(24) == 49 and krylov_size(60) == 180

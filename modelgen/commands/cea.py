@@ -1,11 +1,14 @@
 """``modelgen cea MODEL [--set NAME=VALUE ...] [--region RE_LO RE_HI IM_LO IM_HI] [--per-shift K] [--max-shifts N]
-[--format table|csv|json]``.
+[--format table|csv|json]
+[--workers N | --scheduler ADDRESS] [--batch B]``.
 
 Complex eigenvalue analysis of a matrix model at one parameter set: every eigenvalue in
 the region with its frequency, damping ratio, backward error, accuracy and verdict
 (stable, marginal, flutter, divergence), the shifts used and the coverage. ``table``
 (default) is for reading; ``csv`` and ``json`` carry every float at full precision
-(``repr``: the shortest string that reads back to the same double).
+(``repr``: the shortest string that reads back to the same double). ``--workers`` /
+``--scheduler``: the shifts of each round (``--batch``, default the number of workers) are
+solved in parallel by local processes or a Dask cluster's workers.
 """
 
 from __future__ import annotations
@@ -33,7 +36,14 @@ COLUMNS = ("re", "im", "frequency_hz", "damping_ratio", "backward_error", "toler
               help="Shift budget (factorizations) before the cover is declared incomplete.")
 @click.option("--format", "fmt", type=click.Choice(FORMATS), default="table", show_default=True,
               help="table: for reading; csv, json: every float at full precision.")
-def command(model, assignments, region, per_shift, max_shifts, fmt):
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Local processes solving the shifts of a round in parallel.")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="A Dask scheduler (tcp://host:port) whose workers solve the shifts of a round.")
+@click.option("--batch", type=click.IntRange(min=1, max=64), default=None,
+              help="Shifts placed per round (default: the number of workers; the eigenvalues depend on it, "
+                   "not on where the shifts run).")
+def command(model, assignments, region, per_shift, max_shifts, fmt, workers, scheduler, batch):
     """Eigenvalues of the matrix model MODEL (a .toml path) in a region of the complex plane."""
     from ..model import load_model
 
@@ -44,8 +54,13 @@ def command(model, assignments, region, per_shift, max_shifts, fmt):
     from ..fe.cea import CEAOptions
     from ..fe.stability import classify, verdict
 
-    options = CEAOptions(per_shift=per_shift, max_shifts=max_shifts, max_per_shift=max(200, per_shift))
-    result = loaded.evaluator("sparse", options).solve(parse_assignments(assignments), region)[0]
+    from ..uq.executor import make_executor
+
+    params = parse_assignments(assignments)
+    with make_executor(workers, scheduler) as executor:
+        options = CEAOptions(per_shift=per_shift, max_shifts=max_shifts, max_per_shift=max(200, per_shift),
+                             batch=batch or max(int(executor.workers), 1))
+        result = loaded.evaluator("sparse", options).solve(params, region, executor=executor)[0]
     if result.method == "invalid":
         raise UserError(f"invalid parameter set: {result.reason}", source=model)
     kinds = classify(result.eigenvalues, result.tolerances)

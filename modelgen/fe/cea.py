@@ -104,7 +104,10 @@ class CEAOptions:
     when a shift is re-solved; ``residual_tol``: backward-error filter; ``dense_below``:
     largest linearisation solved densely; ``seed``: start vector (results are reproducible);
     ``blas_threads``: BLAS threads inside the solver (1: ARPACK's small dense operations gain
-    nothing from threads and lose up to 3x on a loaded machine; None: leave as is).
+    nothing from threads and lose up to 3x on a loaded machine; None: leave as is);
+    ``batch``: shifts placed and solved together per round after the first (1: one at a
+    time, each placed from all before it); with an executor the shifts of a round run in
+    parallel. The eigenvalues found depend on ``batch``, never on the executor.
     """
 
     per_shift: int = 24
@@ -119,9 +122,10 @@ class CEAOptions:
     pivot_threshold: float = 0.1
     seed: int = 0
     blas_threads: int | None = 1
+    batch: int = 1
 
     def __post_init__(self):
-        checks = (("per_shift", self.per_shift >= 1), ("max_shifts", self.max_shifts >= 1),
+        checks = (("per_shift", self.per_shift >= 1), ("max_shifts", self.max_shifts >= 1), ("batch", self.batch >= 1),
                   ("tol", self.tol >= 0), ("residual_tol", self.residual_tol > 0),
                   ("max_per_shift", self.max_per_shift >= self.per_shift), ("dense_below", self.dense_below >= 0),
                   ("krylov", self.krylov is None or self.krylov > self.per_shift + 1))
@@ -280,8 +284,10 @@ class _Shift:
     rejected: int
 
 
-def solve_region(M, D, K, region, options: CEAOptions | None = None, vectors: bool = False) -> CEAResult:
-    """Every eigenvalue of the QEP in ``region`` (see module doc); ``vectors``: keep eigenvectors."""
+def solve_region(M, D, K, region, options: CEAOptions | None = None, vectors: bool = False,
+                 executor=None) -> CEAResult:
+    """Every eigenvalue of the QEP in ``region`` (see module doc); ``vectors``: keep eigenvectors;
+    ``executor`` (:mod:`modelgen.uq.executor`): runs the shifts of a round (``options.batch``)."""
     options = options or CEAOptions()
     started = time.perf_counter()
     region = tuple(float(v) for v in region)
@@ -295,7 +301,7 @@ def solve_region(M, D, K, region, options: CEAOptions | None = None, vectors: bo
         if 2 * pencil.n <= options.dense_below:
             result = _dense(pencil, scaled_region, options)
         else:
-            result = _arnoldi(pencil, scaled_region, options)
+            result = _arnoldi(pencil, scaled_region, options, executor)
         lam, X = result.eigenvalues, result.vectors
         result.tolerances = gamma * tolerances(pencil, lam, X, result.residuals, every=result.method == "dense")
     result.eigenvalues = gamma * lam
@@ -548,7 +554,52 @@ def _shift_solve(pencil: _Pencil, sigma: complex, k: int, options: CEAOptions, s
     return _Shift(sigma, k, lam_g, X_g, eta_g, radius, count[0], int((~good).sum()))
 
 
-def _arnoldi(pencil: _Pencil, region, options: CEAOptions) -> CEAResult:
+def _shift_task(task) -> _Shift:
+    """One shift solved where an executor puts it: ``(M, D, K, sigma, k, options, step)``."""
+    M, D, K, sigma, k, options, step = task
+    with blas_threads(options.blas_threads):
+        return _shift_solve(_Pencil(M, D, K), sigma, k, options, step)
+
+
+def _solve_round(pencil: _Pencil, plan, options: CEAOptions, step: float, executor) -> list[_Shift]:
+    if executor is None or len(plan) == 1:
+        return [_shift_solve(pencil, sigma, k, options, step) for sigma, k in plan]
+    tasks = [(pencil.M, pencil.D, pencil.K, sigma, k, options, step) for sigma, k in plan]
+    return list(executor.map(_shift_task, tasks))
+
+
+def _plan(gaps, shifts, rect, centre_re, tall, options, budget: int) -> list:
+    """Up to ``min(options.batch, budget)`` shifts for the next round: the one
+    :func:`_next_shift` places, then (tall bands) further ones up the band, each a predicted
+    covered height above the previous, or (other regions) the next uncovered points at
+    least a predicted radius from those chosen."""
+    sigma, k = _next_shift(gaps, shifts, rect, centre_re, tall, options)
+    if sigma is None:
+        return []
+    plan = [(sigma, k)]
+    room = min(options.batch, budget)
+    x0, x1, y0, y1 = rect
+    half = 0.5 * (x1 - x0)
+    resolved = [s.radius for s in shifts if 0 < s.radius < np.inf]
+    predicted = float(np.median(resolved)) if resolved else 0.25 * max(x1 - x0, y1 - y0)
+    if tall:
+        k_band, radius = _band_k(shifts, half, options)
+        predicted = predicted if radius is None else radius
+        if k == k_band and predicted > 1.05 * half:
+            reach = 0.8 * np.sqrt(predicted ** 2 - half ** 2)
+            while len(plan) < room and plan[-1][0].imag + reach < y1:
+                plan.append((complex(centre_re, plan[-1][0].imag + 2 * reach), k))
+            return plan
+    key = (lambda p: (p.imag, p.real)) if tall else (lambda p: (p.real, p.imag))
+    for point in sorted(gaps, key=key):
+        if len(plan) >= room:
+            break
+        if all(abs(point - s) >= predicted for s, _ in plan):
+            plan.append((point, options.per_shift))
+    return plan
+
+
+def _arnoldi(pencil: _Pencil, region, options: CEAOptions, executor=None) -> CEAResult:
     rect = upper_cover(region)
     x0, x1, y0, y1 = rect
     width, height = x1 - x0, y1 - y0
@@ -561,18 +612,18 @@ def _arnoldi(pencil: _Pencil, region, options: CEAOptions) -> CEAResult:
     step = 1e-7 * max(width, height)
     shifts: list[_Shift] = []
     factorizations = 0
-    sigma, k = complex(centre_re, y0 + 0.5 * min(width, height)), options.per_shift
+    plan = [(complex(centre_re, y0 + 0.5 * min(width, height)), options.per_shift)]
     while True:
-        shift = _shift_solve(pencil, sigma, k, options, step)
-        factorizations += 1
-        shifts = [s for s in shifts if s.sigma != shift.sigma] + [shift]
+        for shift in _solve_round(pencil, plan, options, step, executor):
+            factorizations += 1
+            shifts = [s for s in shifts if s.sigma != shift.sigma] + [shift]
         centres = np.array([s.sigma for s in shifts])
         radii = np.array([min(s.radius, 1e300) for s in shifts])
         gaps = coverage.uncovered_points(rect, centres, radii)
         if not gaps or factorizations >= options.max_shifts:
             break
-        sigma, k = _next_shift(gaps, shifts, rect, centre_re, tall, options)
-        if sigma is None:
+        plan = _plan(gaps, shifts, rect, centre_re, tall, options, options.max_shifts - factorizations)
+        if not plan:
             break
     lam, X, eta, _ = _merge([(s.lam, s.X, s.eta) for s in shifts])
     found = X[:, lam.imag >= 0]

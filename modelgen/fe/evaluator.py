@@ -101,9 +101,9 @@ class SparseEvaluator(MatrixEvaluator):
             tasks = [(str(self.model.path), P[:, i:i + 1], region, self.options, vectors)
                      for i in range(P.shape[1])]
             return [result for chunk in executor.map(solve_chunk, tasks) for result in chunk]
-        return self._solve(P, region, vectors)
+        return self._solve(P, region, vectors, executor if self.options.batch > 1 else None)
 
-    def _solve(self, P: np.ndarray, region, vectors: bool) -> list[CEAResult]:
+    def _solve(self, P: np.ndarray, region, vectors: bool, executor=None) -> list[CEAResult]:
         op = self.system.operating_point(P)
         out = []
         for i, mats in enumerate(self.system.matrices_at(P, op)):
@@ -111,7 +111,7 @@ class SparseEvaluator(MatrixEvaluator):
                 out.append(CEAResult(np.array([np.nan + 1j * np.nan]), np.array([np.nan]), coverage=0.0,
                                      complete=False, method="invalid", reason=op.reason[i]))
                 continue
-            out.append(solve_region(*mats, region, self.options, vectors=vectors))
+            out.append(solve_region(*mats, region, self.options, vectors=vectors, executor=executor))
         return out
 
     def eigenvalues(self, params, region=None, executor=None) -> list[np.ndarray]:
