@@ -194,6 +194,36 @@ def dynamic_law_sets(repeat: int, n_sets: int = 2000) -> dict:
     return {**out, "agree": agree, "d": reduced.d}
 
 
+def dask_shifts(n_disc: int = 100000, n_pad: int = 1000, batch: int = 2, band=(-27.0, -25.0, 4990.0, 4996.0)) -> dict:
+    """The example writer at 2 (n_disc + n_pad) DOF (202 000 by default) on a local Dask
+    cluster: the same CEA (rounds of ``batch`` shifts, so the same shifts and eigenvalues) with
+    1 worker and with ``batch`` workers (one thread each); the speed-up per worker."""
+    from dask.distributed import LocalCluster
+
+    import modelgen
+    from modelgen.fe.cea import CEAOptions
+    from modelgen.fe.example import write_example
+    from modelgen.uq.executor import make_executor
+
+    paths = write_example(tempfile.mkdtemp(prefix="bench_fe_dask_"), n_disc=n_disc, n_pad=n_pad)
+    model = modelgen.load_model(paths["coulomb"])
+    options = CEAOptions(batch=batch, max_per_shift=400)
+    out = {}
+    for workers in (1, batch):
+        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+            with make_executor(scheduler=cluster.scheduler_address) as executor:
+                t, r = timed(lambda: model.evaluator(options=options).solve({}, band, executor=executor)[0])
+        out[workers] = (t, r)
+        print(f"  {model.system.n} DOF, band {band}, {workers} Dask worker(s): {t:.1f} s, {r.eigenvalues.size} "
+              f"eigenvalues, {'complete' if r.complete else 'INCOMPLETE'}, {len(r.shifts)} shifts in rounds of "
+              f"{batch}, {r.solves} solves")
+    (t1, r1), (tb, rb) = out[1], out[batch]
+    same = np.array_equal(r1.eigenvalues, rb.eigenvalues)
+    print(f"\nDask: speed-up {t1 / tb:.2f} with {batch} workers ({t1 / tb / batch:.2f} per worker); eigenvalues "
+          f"{'bitwise equal' if same else 'DIFFERENT'}")
+    return {"speedup": t1 / tb, "workers": batch, "same": same, "complete": rb.complete, "n": model.system.n}
+
+
 def strip_band(seconds_budget: float = 600.0) -> dict:
     """The example writer at 40 400 DOF (n_disc = 20000, n_pad = 200): the number of
     eigenvalues below 800 Hz by inertia (Sylvester: negative pivots of the symmetric
@@ -327,6 +357,8 @@ def main():
     ap.add_argument("--dynamic-law", action="store_true", help="per-set cost of the Ostermeyer example's reduced model")
     ap.add_argument("--strip", action="store_true",
                     help="the 40 400-DOF example: eigenvalue count below 800 Hz and a sub-band's CEA (minutes)")
+    ap.add_argument("--dask", action="store_true",
+                    help="the 202 000-DOF example's shifts on a local Dask cluster, 1 and 2 workers (minutes)")
     args = ap.parse_args()
     folder = m0.locate()
     if folder is None:
@@ -347,6 +379,7 @@ def main():
     e = default_study(path, {"Omega": (2 * PI, 8 * PI)}) if args.study_range else None
     f = dynamic_law_sets(args.repeat) if args.dynamic_law else None
     g = strip_band() if args.strip else None
+    h = dask_shifts() if args.dask else None
     end_load = load()
 
     speedup = a["time"] / b["per_point"]
@@ -387,6 +420,10 @@ def main():
         rows.append((g["complete"], f"40 400-DOF strip: {g['counts'][800]} eigenvalues below 800 Hz (not 287); "
                                     f"sub-band with {g['n']}: {'complete' if g['complete'] else 'INCOMPLETE'} in "
                                     f"{g['time']:.0f} s"))
+    if h is not None:
+        rows.append((h["same"] and h["complete"],
+                     f"{h['n']}-DOF example on a local Dask cluster: speed-up {h['speedup']:.2f} with {h['workers']} "
+                     f"workers ({h['speedup'] / h['workers']:.2f} per worker), same eigenvalues, cover complete"))
     if d is not None:
         rows.append((d["time"] <= 30.0, f"FE study, default procedure: {d['time']:.0f} s (<= 30 s)"))
         rows.append((d["check"]["verdicts_agree"],

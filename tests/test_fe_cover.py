@@ -328,15 +328,16 @@ def test_rounds_of_shifts_find_the_same_eigenvalues_wherever_they_run(example):
 
 
 def test_band_shifts_take_k_from_the_density_found():
-    """A band of half-width 10 with eigenvalues every 0.5 along Im: 2 per unit, so a disc of
-    1.5 half-widths (radius 15) needs 1.25 * 2 * 30 = 75 eigenvalues."""
+    """A band of half-width 10 with eigenvalues every 0.5 along Im: ~2 per unit, so a disc of
+    1.5 half-widths (radius 15) needs about 1.25 * 2 * 30 = 75 eigenvalues."""
     from modelgen.fe.cea import _band_k, _Shift, krylov_size, line_density
 
     lam = 0.5j * np.arange(1, 41) + 100j       # 40 eigenvalues, 0.5 apart, around sigma = 110i
     shift = _Shift(110j, 40, lam, np.zeros((1, 40)), np.zeros(40), 10.0, 0, 0)
-    inside = np.count_nonzero(np.abs(lam - 110j) < 10.0)
-    assert line_density([shift]) == pytest.approx(inside / 20.0)
+    inside = lam[np.abs(lam - 110j) < 10.0]
+    delta = inside.size / np.ptp(inside.imag)           # 39 eigenvalues over 19 of Im: ~2 per unit
+    assert line_density([shift]) == pytest.approx(delta) and 2.0 < delta < 2.1
     k, radius = _band_k([shift], 10.0, CEAOptions())
-    assert k == int(np.ceil(1.25 * inside / 20.0 * 2 * 15.0)) and radius == pytest.approx(k / (1.25 * 2 * inside / 20))
+    assert k == int(np.ceil(1.25 * delta * 2 * 15.0)) and radius == pytest.approx(k / (1.25 * 2 * delta))
     assert _band_k([shift], 1.0, CEAOptions())[0] == 24      # a sparse band keeps per_shift
     assert krylov_size(24) == 49 and krylov_size(60) == 180

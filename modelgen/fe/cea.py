@@ -655,11 +655,17 @@ def _band_gap(rect, shifts) -> tuple[float, float] | None:
 
 
 def line_density(shifts) -> float:
-    """Eigenvalues per unit length of the band found so far: per shift with a finite
-    trusted disc, the eigenvalues inside it (``Im >= 0``) over its diameter ``2ρ``; the
-    largest of the last three (densities grow with frequency in FE models)."""
-    values = [np.count_nonzero(np.abs(s.lam - s.sigma) < s.radius) / (2.0 * s.radius)
-              for s in shifts if 0 < s.radius < np.inf]
+    """Eigenvalues per unit of Im λ found so far: per shift with a finite trusted disc, the
+    eigenvalues inside it over the Im extent they span (at least over the disc's diameter
+    when fewer than two; lightly damped modes lie on a line off the band's centre line, where
+    a disc of radius ρ holds a chord shorter than 2ρ); the largest of the last three
+    (densities grow with frequency in FE models)."""
+    values = []
+    for s in shifts:
+        if 0 < s.radius < np.inf:
+            inside = s.lam[np.abs(s.lam - s.sigma) < s.radius]
+            span = float(np.ptp(inside.imag)) if inside.size > 1 else 0.0
+            values.append(inside.size / (span if span > 0 else 2.0 * s.radius))
     return float(max(values[-3:])) if values else 0.0
 
 

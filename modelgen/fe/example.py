@@ -140,41 +140,51 @@ def matrices(n_disc: int = 100, n_pad: int = 10):
     contact = n_disc // 2 - n_pad // 2 + np.arange(n_pad)
 
     masses = np.concatenate([np.full(2 * n_disc, 0.05), np.full(2 * n_pad, 0.02)])
-    K = sp.lil_matrix((n, n))
+    rows, cols, vals = [], [], []
 
-    def spring(i, j, k):
-        K[i, i] += k
-        K[j, j] += k
-        K[i, j] -= k
-        K[j, i] -= k
+    def springs(i, j, k):
+        """Springs of stiffness k (N/m) between DOFs i[a] and j[a] (arrays): k on both
+        diagonals, -k off the diagonal (assembled by summing duplicates, vectorised)."""
+        i, j = np.atleast_1d(i), np.atleast_1d(j)
+        k = np.broadcast_to(np.asarray(k, dtype=float), i.shape)
+        rows.extend((i, j, i, j))
+        cols.extend((i, j, j, i))
+        vals.extend((k, k, -k, -k))
+
+    def ground(i, k):
+        i = np.atleast_1d(i)
+        rows.append(i)
+        cols.append(i)
+        vals.append(np.broadcast_to(np.asarray(k, dtype=float), i.shape))
 
     def chain(u, w, links, grounds):
         """A body of nodes in a row: springs N/m between neighbours (in-plane u, normal w)
         and springs N/m from every node to the ground."""
-        for a in range(len(u) - 1):
-            spring(u[a], u[a + 1], links[0])
-            spring(w[a], w[a + 1], links[1])
-        for a in range(len(u)):
-            K[u[a], u[a]] += grounds[0]
-            K[w[a], w[a]] += grounds[1]
+        springs(u[:-1], u[1:], links[0])
+        springs(w[:-1], w[1:], links[1])
+        ground(u, grounds[0])
+        ground(w, grounds[1])
 
     chain(u_d, w_d, links=(4e6, 1e6), grounds=(1e5, 2e5))   # disc strip
     chain(u_p, w_p, links=(3e6, 1e6), grounds=(5e5, 2e6))   # pad
     k_contact = 1e6
+    springs(w_p, w_d[contact], k_contact)
     normal = np.zeros(n)
-    for a, c in enumerate(contact):
-        spring(w_p[a], w_d[c], k_contact)
-        normal[w_d[c]] += k_contact  # pad pressed down onto the disc: F_n grows with w_d - w_p
-        normal[w_p[a]] -= k_contact
+    np.add.at(normal, w_d[contact], k_contact)  # pad pressed down onto the disc: F_n grows with w_d - w_p
+    np.add.at(normal, w_p, -k_contact)
+    K = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)).tocsr()
+    K.sum_duplicates()
     t = np.zeros(n)
     t[u_p] = 1.0 / n_pad
     t[u_d[contact]] = -1.0 / n_pad
-    G = sp.lil_matrix((n, n))
-    for a in range(n_disc):
-        G[u_d[a], w_d[a]] = 2 * masses[u_d[a]]
-        G[w_d[a], u_d[a]] = -2 * masses[u_d[a]]
+    g = 2 * masses[u_d]
+    G = sp.coo_matrix((np.concatenate([g, -g]), (np.concatenate([u_d, w_d]), np.concatenate([w_d, u_d]))),
+                      shape=(n, n)).tocsr()
     KG = sp.diags(np.where(np.isin(np.arange(n), u_d), -0.5 * masses, 0.0))
-    return {"M": sp.diags(masses).tocsr(), "K0": K.tocsr(), "KR": sp.csr_matrix(-np.outer(t, normal)),
+    ti, nj = np.flatnonzero(t), np.flatnonzero(normal)  # KR = -t n: rank one, on those rows and columns
+    KR = sp.csr_matrix((-np.outer(t[ti], normal[nj]).reshape(-1), (np.repeat(ti, nj.size), np.tile(nj, ti.size))),
+                       shape=(n, n))
+    return {"M": sp.diags(masses).tocsr(), "K0": K, "KR": KR,
             "DG": G.tocsr(), "KG": sp.csr_matrix(KG), "n": normal, "t": t}
 
 
