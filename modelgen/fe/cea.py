@@ -562,7 +562,7 @@ def _shift_task(task) -> _Shift:
 
 
 def _solve_round(pencil: _Pencil, plan, options: CEAOptions, step: float, executor) -> list[_Shift]:
-    if executor is None or len(plan) == 1:
+    if executor is None:
         return [_shift_solve(pencil, sigma, k, options, step) for sigma, k in plan]
     tasks = [(pencil.M, pencil.D, pencil.K, sigma, k, options, step) for sigma, k in plan]
     return list(executor.map(_shift_task, tasks))
