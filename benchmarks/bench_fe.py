@@ -111,14 +111,14 @@ def per_point_times(reduced, repeat: int, batch: int = 40) -> dict:
     and for its previous assembly (``fast = False``, the reference), in the same run."""
     one = {"Omega": 4 * PI}
     points = {"Omega": np.linspace(2 * PI, 8 * PI, batch)}
-    out = {}
-    for name, fast in (("now", True), ("reference", False)):
-        reduced.fast = fast
-        reduced.eigenvalues(one, REGION)  # warm
-        out[name] = {"one": statistics.median(timed(lambda: reduced.eigenvalues(one, REGION))[0]
-                                              for _ in range(max(repeat, 5))),
-                     "batched": statistics.median(timed(lambda: reduced.eigenvalues(points, REGION))[0]
-                                                  for _ in range(repeat)) / batch}
+    runs = {name: {"one": [], "batched": []} for name in ("now", "reference")}
+    reduced.eigenvalues(one, REGION)  # warm
+    for _ in range(max(repeat, 5)):  # interleaved: both see the same load
+        for name, fast in (("now", True), ("reference", False)):
+            reduced.fast = fast
+            runs[name]["one"].append(timed(lambda: reduced.eigenvalues(one, REGION))[0])
+            runs[name]["batched"].append(timed(lambda: reduced.eigenvalues(points, REGION))[0] / batch)
+    out = {name: {key: statistics.median(values) for key, values in r.items()} for name, r in runs.items()}
     reduced.fast = True
     a = reduced.all_eigenvalues(points)
     reduced.fast = False
@@ -174,20 +174,30 @@ def dynamic_law_sets(repeat: int, n_sets: int = 2000) -> dict:
 
     paths = write_example(tempfile.mkdtemp(prefix="bench_fe_law_"))
     model = modelgen.load_model(paths["ostermeyer"])
-    reduced = model.reduced({"Omega": [40.0, 60.0, 80.0], "beta": [1500.0, 2500.0]})
+    first = model.reduced({"Omega": [40.0, 60.0, 80.0], "beta": [1500.0, 2500.0]})
+    X, Y = np.meshgrid(np.linspace(40.0, 80.0, 5), np.linspace(1500.0, 2500.0, 5), indexing="ij")
+    reduced = first.compressed({"Omega": X.reshape(-1), "beta": Y.reshape(-1)})  # as the study: 5 per axis
+    held = {"Omega": np.array([47.0, 63.0, 77.0]), "beta": np.array([1610.0, 2270.0, 1930.0])}
+    checks = compare(reduced, model.evaluator(), held)
+    print(f"\ndynamic-law model: first level d = {first.d}, compressed over 5 x 5 sets to d = {reduced.d}; against "
+          f"full solves at 3 held-back sets: relative error {max(c['error'] for c in checks):.1e}, missing "
+          f"{sum(c['missing'] for c in checks)}, extra {sum(c['extra'] for c in checks)}, verdicts "
+          f"{'agree' if all(c['stable_full'] == c['stable_reduced'] for c in checks) else 'DIFFER'}")
     rng = np.random.default_rng(0)
     sets = {"Omega": rng.uniform(40.0, 80.0, n_sets), "beta": rng.uniform(1500.0, 2500.0, n_sets)}
-    out = {}
-    for name, fast in (("now", True), ("reference", False)):
-        reduced.fast = fast
-        out[name] = statistics.median(timed(lambda: reduced.eigenvalues(sets))[0] for _ in range(repeat)) / n_sets
+    runs = {"now": [], "reference": []}
+    for _ in range(repeat):  # interleaved: both see the same load
+        for name, fast in (("now", True), ("reference", False)):
+            reduced.fast = fast
+            runs[name].append(timed(lambda: reduced.eigenvalues(sets))[0] / n_sets)
+    out = {name: statistics.median(values) for name, values in runs.items()}
     reduced.fast = True
     a = reduced.all_eigenvalues({k: v[:200] for k, v in sets.items()})
     reduced.fast = False
     b = reduced.all_eigenvalues({k: v[:200] for k, v in sets.items()})
     reduced.fast = True
     agree = max(float(np.abs(x - y).max() / np.abs(y).max()) for x, y in zip(a, b))
-    print(f"\ndynamic law (Ostermeyer, example pad on strip, n = {model.system.n}, reduced d = {reduced.d}, "
+    print(f"dynamic law (Ostermeyer, example pad on strip, n = {model.system.n}, reduced d = {reduced.d}, "
           f"{reduced.size} first-order states): {1e3 * out['now']:.3f} ms per set over {n_sets} sets (previous "
           f"assembly {1e3 * out['reference']:.3f} ms, ratio {out['reference'] / out['now']:.2f}); agree to "
           f"{agree:.1e}")
