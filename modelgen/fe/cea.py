@@ -105,9 +105,10 @@ class CEAOptions:
     largest linearisation solved densely; ``seed``: start vector (results are reproducible);
     ``blas_threads``: BLAS threads inside the solver (1: ARPACK's small dense operations gain
     nothing from threads and lose up to 3x on a loaded machine; None: leave as is);
-    ``batch``: shifts placed and solved together per round after the first (1: one at a
-    time, each placed from all before it); with an executor the shifts of a round run in
-    parallel. The eigenvalues found depend on ``batch``, never on the executor.
+    ``batch``: shifts placed and solved together per round (1: one at a time, each placed
+    from all before it; a tall band's first round spreads its shifts evenly up the band);
+    with an executor the shifts of a round run in parallel. The eigenvalues found depend on
+    ``batch``, never on the executor.
     """
 
     per_shift: int = 24
@@ -613,6 +614,9 @@ def _arnoldi(pencil: _Pencil, region, options: CEAOptions, executor=None) -> CEA
     shifts: list[_Shift] = []
     factorizations = 0
     plan = [(complex(centre_re, y0 + 0.5 * min(width, height)), options.per_shift)]
+    if tall and options.batch > 1:  # the first round spread evenly up the band, one shift per slot
+        plan = [(complex(centre_re, y0 + (j + 0.5) * height / options.batch), options.per_shift)
+                for j in range(min(options.batch, options.max_shifts))]
     while True:
         for shift in _solve_round(pencil, plan, options, step, executor):
             factorizations += 1
