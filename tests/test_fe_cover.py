@@ -19,7 +19,7 @@ import scipy.linalg
 import scipy.sparse as sp
 
 import modelgen
-import modelgen.paths
+import modelgen.paths  # noqa: F401  (modelgen.paths.models_dir below)
 from modelgen.cli import main
 from modelgen.fe import cea
 from modelgen.fe.cea import CEAOptions, in_region, solve_region
@@ -313,3 +313,38 @@ def test_an_unconnected_dof_is_named_in_one_line():
     for options in (SPARSE, CEAOptions()):
         with pytest.raises(UserError, match="DOF 3 .*no mass, damping or stiffness"):
             solve_region(M, D, K, (-300.0, 300.0, 0.0, 5000.0), options)
+
+
+def test_rounds_of_shifts_find_the_same_eigenvalues_wherever_they_run(example):
+    """``batch`` shifts per round: complete and equal to QZ; in this process and in two
+    worker processes bitwise the same (the executor decides where, not what)."""
+    from modelgen.runtime.executor import make_executor
+
+    model = modelgen.load_model(example["coulomb"])
+    params = {"mu": 0.3}
+    reference = qz_region(*(X[0] for X in model.evaluator(options=SPARSE).matrices(params)), model.region)
+    one = model.evaluator(options=CEAOptions(dense_below=0, per_shift=8)).solve(params)[0]
+    rounds = CEAOptions(dense_below=0, per_shift=8, batch=3)
+    here = model.evaluator(options=rounds).solve(params)[0]
+    with make_executor(2) as executor:
+        there = model.evaluator(options=rounds).solve(params, executor=executor)[0]
+    for result in (one, here, there):
+        assert result.complete and discrepancy(result.eigenvalues, reference) <= 1e-8
+    assert len(here.shifts) > 3 and np.array_equal(here.eigenvalues, there.eigenvalues)
+    assert np.array_equal(here.shifts, there.shifts)
+
+
+def test_band_shifts_take_k_from_the_density_found():
+    """A band of half-width 10 with eigenvalues every 0.5 along Im: ~2 per unit, so a disc of
+    1.5 half-widths (radius 15) needs about 1.25 * 2 * 30 = 75 eigenvalues."""
+    from modelgen.fe.cea import _band_k, _Shift, krylov_size, line_density
+
+    lam = 0.5j * np.arange(1, 41) + 100j       # 40 eigenvalues, 0.5 apart, around sigma = 110i
+    shift = _Shift(110j, 40, lam, np.zeros((1, 40)), np.zeros(40), 10.0, 0, 0)
+    inside = lam[np.abs(lam - 110j) < 10.0]
+    delta = inside.size / np.ptp(inside.imag)           # 39 eigenvalues over 19 of Im: ~2 per unit
+    assert line_density([shift]) == pytest.approx(delta) and 2.0 < delta < 2.1
+    k, radius = _band_k([shift], 10.0, CEAOptions())
+    assert k == int(np.ceil(1.25 * delta * 2 * 15.0)) and radius == pytest.approx(k / (1.25 * 2 * delta))
+    assert _band_k([shift], 1.0, CEAOptions())[0] == 24      # a sparse band keeps per_shift
+    assert krylov_size(24) == 49 and krylov_size(60) == 180

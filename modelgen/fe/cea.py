@@ -88,6 +88,10 @@ SAFETY = 10.0
 ETA_FLOOR = 1e-15
 #: condition numbers are computed where |Re λ| <= CANDIDATE * eta * |λ|
 CANDIDATE = 1e8
+#: a shift on the centre line of a tall band aims at a trusted disc of this many half-widths
+BAND_RADIUS = 1.5
+#: eigenvalues requested beyond the density estimate (the density varies along the band)
+DENSITY_SAFETY = 1.25
 
 
 @dataclass(frozen=True)
@@ -95,12 +99,16 @@ class CEAOptions:
     """Knobs of the region solver (defaults suit FE brake models of 10^3-10^5 DOF).
 
     ``per_shift``: eigenvalues requested per shift (k); ``krylov``: Arnoldi basis size
-    (ncv; default ``max(2k + 1, 40)``); ``tol``: ARPACK relative tolerance;
+    (ncv; default :func:`krylov_size`); ``tol``: ARPACK relative tolerance;
     ``max_shifts``: shift budget per parameter set; ``max_per_shift``: upper bound for k
     when a shift is re-solved; ``residual_tol``: backward-error filter; ``dense_below``:
     largest linearisation solved densely; ``seed``: start vector (results are reproducible);
     ``blas_threads``: BLAS threads inside the solver (1: ARPACK's small dense operations gain
-    nothing from threads and lose up to 3x on a loaded machine; None: leave as is).
+    nothing from threads and lose up to 3x on a loaded machine; None: leave as is);
+    ``batch``: shifts placed and solved together per round (1: one at a time, each placed
+    from all before it; a tall band's first round spreads its shifts evenly up the band);
+    with an executor the shifts of a round run in parallel. The eigenvalues found depend on
+    ``batch``, never on the executor.
     """
 
     per_shift: int = 24
@@ -115,9 +123,10 @@ class CEAOptions:
     pivot_threshold: float = 0.1
     seed: int = 0
     blas_threads: int | None = 1
+    batch: int = 1
 
     def __post_init__(self):
-        checks = (("per_shift", self.per_shift >= 1), ("max_shifts", self.max_shifts >= 1),
+        checks = (("per_shift", self.per_shift >= 1), ("max_shifts", self.max_shifts >= 1), ("batch", self.batch >= 1),
                   ("tol", self.tol >= 0), ("residual_tol", self.residual_tol > 0),
                   ("max_per_shift", self.max_per_shift >= self.per_shift), ("dense_below", self.dense_below >= 0),
                   ("krylov", self.krylov is None or self.krylov > self.per_shift + 1))
@@ -276,8 +285,10 @@ class _Shift:
     rejected: int
 
 
-def solve_region(M, D, K, region, options: CEAOptions | None = None, vectors: bool = False) -> CEAResult:
-    """Every eigenvalue of the QEP in ``region`` (see module doc); ``vectors``: keep eigenvectors."""
+def solve_region(M, D, K, region, options: CEAOptions | None = None, vectors: bool = False,
+                 executor=None) -> CEAResult:
+    """Every eigenvalue of the QEP in ``region`` (see module doc); ``vectors``: keep eigenvectors;
+    ``executor`` (:mod:`modelgen.runtime.executor`): runs the shifts of a round (``options.batch``)."""
     options = options or CEAOptions()
     started = time.perf_counter()
     region = tuple(float(v) for v in region)
@@ -291,7 +302,7 @@ def solve_region(M, D, K, region, options: CEAOptions | None = None, vectors: bo
         if 2 * pencil.n <= options.dense_below:
             result = _dense(pencil, scaled_region, options)
         else:
-            result = _arnoldi(pencil, scaled_region, options)
+            result = _arnoldi(pencil, scaled_region, options, executor)
         lam, X = result.eigenvalues, result.vectors
         result.tolerances = gamma * tolerances(pencil, lam, X, result.residuals, every=result.method == "dense")
     result.eigenvalues = gamma * lam
@@ -330,9 +341,14 @@ def blas_threads(limit):
     """A context holding BLAS at ``limit`` threads (None: leave the library's setting)."""
     if limit is None:
         return contextlib.nullcontext()
-    from threadpoolctl import threadpool_limits
+    if not _CONTROLLER:  # one scan of the loaded libraries per process (a scan reads /proc: ~2 ms)
+        from threadpoolctl import ThreadpoolController
 
-    return threadpool_limits(limits=int(limit), user_api="blas")
+        _CONTROLLER.append(ThreadpoolController())
+    return _CONTROLLER[0].limit(limits=int(limit), user_api="blas")
+
+
+_CONTROLLER: list = []
 
 
 # --------------------------------------------------------------------------- accuracy
@@ -480,6 +496,16 @@ def _factor(pencil: _Pencil, sigma: complex, options: CEAOptions, step: float):
                     "(a DOF or a combination of DOFs without mass, damping or stiffness)", source="matrices")
 
 
+def krylov_size(k: int) -> int:
+    """ARPACK's basis size (ncv) for ``k`` eigenvalues: ``max(2k + 1, 40)`` up to k = 48, else
+    ``3k``. Measured: on M0 (18 eigenvalues below 6.4 kHz) k = 24 with ncv = 49 is the
+    fastest (ncv = 96: 1.4x slower); on the 40 400-DOF strip (about 2.6 eigenvalues per rad/s
+    near 800 Hz) k = 24 with ncv = 49 had not converged after 8 minutes, while k = 60 with
+    ncv = 180 converged in one Krylov pass (181 solves, 8 s): a crowded spectrum needs a
+    basis well beyond 2k."""
+    return max(2 * k + 1, 40) if k <= 48 else 3 * k
+
+
 def _shift_solve(pencil: _Pencil, sigma: complex, k: int, options: CEAOptions, step: float = 1e-7) -> _Shift:
     n = pencil.n
     lu, sigma = _factor(pencil, sigma, options, step)
@@ -495,7 +521,7 @@ def _shift_solve(pencil: _Pencil, sigma: complex, k: int, options: CEAOptions, s
 
     size = 2 * n
     k = min(k, size - 2)
-    ncv = min(max(options.krylov or max(2 * k + 1, 40), k + 2), size)    # ARPACK: k + 1 < ncv <= size
+    ncv = min(max(options.krylov or krylov_size(k), k + 2), size)    # ARPACK: k + 1 < ncv <= size
     rng = np.random.default_rng(options.seed)
     v0 = rng.standard_normal(size) + 1j * rng.standard_normal(size)
     operator = sla.LinearOperator((size, size), matvec=apply, dtype=complex)
@@ -529,7 +555,52 @@ def _shift_solve(pencil: _Pencil, sigma: complex, k: int, options: CEAOptions, s
     return _Shift(sigma, k, lam_g, X_g, eta_g, radius, count[0], int((~good).sum()))
 
 
-def _arnoldi(pencil: _Pencil, region, options: CEAOptions) -> CEAResult:
+def _shift_task(task) -> _Shift:
+    """One shift solved where an executor puts it: ``(M, D, K, sigma, k, options, step)``."""
+    M, D, K, sigma, k, options, step = task
+    with blas_threads(options.blas_threads):
+        return _shift_solve(_Pencil(M, D, K), sigma, k, options, step)
+
+
+def _solve_round(pencil: _Pencil, plan, options: CEAOptions, step: float, executor) -> list[_Shift]:
+    if executor is None:
+        return [_shift_solve(pencil, sigma, k, options, step) for sigma, k in plan]
+    tasks = [(pencil.M, pencil.D, pencil.K, sigma, k, options, step) for sigma, k in plan]
+    return list(executor.map(_shift_task, tasks))
+
+
+def _plan(gaps, shifts, rect, centre_re, tall, options, budget: int) -> list:
+    """Up to ``min(options.batch, budget)`` shifts for the next round: the one
+    :func:`_next_shift` places, then (tall bands) further ones up the band, each a predicted
+    covered height above the previous, or (other regions) the next uncovered points at
+    least a predicted radius from those chosen."""
+    sigma, k = _next_shift(gaps, shifts, rect, centre_re, tall, options)
+    if sigma is None:
+        return []
+    plan = [(sigma, k)]
+    room = min(options.batch, budget)
+    x0, x1, y0, y1 = rect
+    half = 0.5 * (x1 - x0)
+    resolved = [s.radius for s in shifts if 0 < s.radius < np.inf]
+    predicted = float(np.median(resolved)) if resolved else 0.25 * max(x1 - x0, y1 - y0)
+    if tall:
+        k_band, radius = _band_k(shifts, half, options)
+        predicted = predicted if radius is None else radius
+        if k == k_band and predicted > 1.05 * half:
+            reach = 0.8 * np.sqrt(predicted ** 2 - half ** 2)
+            while len(plan) < room and plan[-1][0].imag + reach < y1:
+                plan.append((complex(centre_re, plan[-1][0].imag + 2 * reach), k))
+            return plan
+    key = (lambda p: (p.imag, p.real)) if tall else (lambda p: (p.real, p.imag))
+    for point in sorted(gaps, key=key):
+        if len(plan) >= room:
+            break
+        if all(abs(point - s) >= predicted for s, _ in plan):
+            plan.append((point, options.per_shift))
+    return plan
+
+
+def _arnoldi(pencil: _Pencil, region, options: CEAOptions, executor=None) -> CEAResult:
     rect = upper_cover(region)
     x0, x1, y0, y1 = rect
     width, height = x1 - x0, y1 - y0
@@ -542,18 +613,21 @@ def _arnoldi(pencil: _Pencil, region, options: CEAOptions) -> CEAResult:
     step = 1e-7 * max(width, height)
     shifts: list[_Shift] = []
     factorizations = 0
-    sigma, k = complex(centre_re, y0 + 0.5 * min(width, height)), options.per_shift
+    plan = [(complex(centre_re, y0 + 0.5 * min(width, height)), options.per_shift)]
+    if tall and options.batch > 1:  # the first round spread evenly up the band, one shift per slot
+        plan = [(complex(centre_re, y0 + (j + 0.5) * height / options.batch), options.per_shift)
+                for j in range(min(options.batch, options.max_shifts))]
     while True:
-        shift = _shift_solve(pencil, sigma, k, options, step)
-        factorizations += 1
-        shifts = [s for s in shifts if s.sigma != shift.sigma] + [shift]
+        for shift in _solve_round(pencil, plan, options, step, executor):
+            factorizations += 1
+            shifts = [s for s in shifts if s.sigma != shift.sigma] + [shift]
         centres = np.array([s.sigma for s in shifts])
         radii = np.array([min(s.radius, 1e300) for s in shifts])
         gaps = coverage.uncovered_points(rect, centres, radii)
         if not gaps or factorizations >= options.max_shifts:
             break
-        sigma, k = _next_shift(gaps, shifts, rect, centre_re, tall, options)
-        if sigma is None:
+        plan = _plan(gaps, shifts, rect, centre_re, tall, options, options.max_shifts - factorizations)
+        if not plan:
             break
     lam, X, eta, _ = _merge([(s.lam, s.X, s.eta) for s in shifts])
     found = X[:, lam.imag >= 0]
@@ -584,6 +658,37 @@ def _band_gap(rect, shifts) -> tuple[float, float] | None:
     return (low, y1) if low < y1 else None
 
 
+def line_density(shifts) -> float:
+    """Eigenvalues per unit of Im λ found so far: per shift with a finite trusted disc, the
+    eigenvalues inside it over the Im extent they span (at least over the disc's diameter
+    when fewer than two; lightly damped modes lie on a line off the band's centre line, where
+    a disc of radius ρ holds a chord shorter than 2ρ); the largest of the last three
+    (densities grow with frequency in FE models)."""
+    values = []
+    for s in shifts:
+        if 0 < s.radius < np.inf:
+            inside = s.lam[np.abs(s.lam - s.sigma) < s.radius]
+            span = float(np.ptp(inside.imag)) if inside.size > 1 else 0.0
+            values.append(inside.size / (span if span > 0 else 2.0 * s.radius))
+    return float(max(values[-3:])) if values else 0.0
+
+
+def _band_k(shifts, half, options) -> tuple[int, float | None]:
+    """``(k, predicted radius)`` for a shift on the centre line of a tall band: enough
+    eigenvalues, from the density already found (:func:`line_density`), for a trusted disc
+    of :data:`BAND_RADIUS` times the band's half-width (each shift then covers the full
+    width over ``2 sqrt(1.5² - 1) = 2.2`` half-widths of height); ``options.per_shift``
+    when that is already enough (radius None: predict from the discs so far)."""
+    delta = line_density(shifts)
+    if delta <= 0:
+        return options.per_shift, None
+    wanted = int(np.ceil(DENSITY_SAFETY * delta * 2.0 * BAND_RADIUS * half))
+    if wanted <= options.per_shift:
+        return options.per_shift, None
+    k = min(wanted, options.max_per_shift)
+    return k, k / (DENSITY_SAFETY * 2.0 * delta)
+
+
 def _next_shift(gaps, shifts, rect, centre_re, tall, options):
     """The next shift and its k (see module doc); ``(None, None)`` when the budget is spent."""
     x0, x1, y0, y1 = rect
@@ -591,6 +696,10 @@ def _next_shift(gaps, shifts, rect, centre_re, tall, options):
     predicted = float(np.median(resolved)) if resolved else 0.25 * max(x1 - x0, y1 - y0)
     half = 0.5 * (x1 - x0)
     band = _band_gap(rect, shifts) if tall else None
+    k_next = options.per_shift
+    if tall:
+        k_next, radius = _band_k(shifts, half, options)
+        predicted = predicted if radius is None else radius
     if band is not None and predicted > 1.05 * half:
         reach = np.sqrt(predicted ** 2 - half ** 2)
         low, high = band
@@ -602,8 +711,8 @@ def _next_shift(gaps, shifts, rect, centre_re, tall, options):
     if nearest.radius == 0 or abs(nearest.sigma - sigma) < 0.1 * nearest.radius:
         if nearest.k >= options.max_per_shift:
             return None, None
-        return nearest.sigma, min(2 * nearest.k, options.max_per_shift)
-    return sigma, options.per_shift
+        return nearest.sigma, min(2 * max(nearest.k, k_next), options.max_per_shift)
+    return sigma, k_next
 
 
 
