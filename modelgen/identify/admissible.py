@@ -17,6 +17,22 @@ import math
 import numpy as np
 
 _FUNCTIONS: dict = {}
+_KEYS: dict = {}   # id(law) -> (law, key): the printed key once per law object, not per call
+
+
+def _key(law) -> tuple:
+    """The cache key of ``law``: its name and printed expressions (printing a sympy matrix
+    costs milliseconds, so it is done once per law object)."""
+    held = _KEYS.get(id(law))
+    if held is not None and held[0] is law:
+        return held[1]
+    spec = law.admissible or {}
+    key = (law.name, tuple(str(p) for p in law.params), str(law.rates), str(spec.get("jacobian")),
+           tuple((reason, str(expr)) for reason, expr in spec.get("conditions", [])))
+    if len(_KEYS) > 256:
+        _KEYS.clear()
+    _KEYS[id(law)] = (law, key)
+    return key
 
 
 def _functions(law):
@@ -24,8 +40,7 @@ def _functions(law):
     import sympy as sp
 
     spec = law.admissible or {}
-    key = (law.name, tuple(str(p) for p in law.params), str(law.rates), str(spec.get("jacobian")),
-           tuple((reason, str(expr)) for reason, expr in spec.get("conditions", [])))
+    key = _key(law)
     if key not in _FUNCTIONS:
         params = list(law.params)
         args = params + list(law.inputs) + list(law.states)

@@ -251,9 +251,21 @@ def fit_applications(apps, laws: dict, options=None, finish=None) -> list[dict]:
     makes the record (default: the :class:`ApplicationFit`). A law that raises on one
     application gives a failed record with the exception; user errors (a bad law file)
     propagate.
+
+    Every array of one application is small (thousands of samples, a few columns): BLAS runs
+    on one thread here, where a multi-threaded BLAS spends more on waking its threads than
+    on the work (several times the single-thread time on a busy machine); parallelism is
+    across applications, by the executor.
     """
+    from threadpoolctl import threadpool_limits
+
     opts = FitOptions.coerce(options)
     finish = finish or _result
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _fit_each(apps, laws, opts, finish)
+
+
+def _fit_each(apps, laws: dict, opts: FitOptions, finish) -> list[dict]:
     out = []
     for app in apps:
         signals = Signals(app)

@@ -93,8 +93,11 @@ def correlation_time(e: np.ndarray) -> float:
     n = e.size
     if n < 3:
         return 1.0
-    spec = np.fft.rfft(e, 2 * n)
-    acf = np.fft.irfft(spec * np.conj(spec))[:n]
+    from scipy.fft import next_fast_len
+
+    m = next_fast_len(2 * n, real=True)   # any length >= 2n - 1 gives the same (linear) autocorrelation
+    spec = np.fft.rfft(e, m)
+    acf = np.fft.irfft(spec * np.conj(spec), m)[:n]
     if acf[0] <= 0:
         return 1.0
     rho = acf / acf[0]
