@@ -88,6 +88,7 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     from ..atomic import StagedFolder, write_text
     from ..data import parse_column_mapping
     from ..report.equations import model_equations
+    from ..report.pool import FigurePool
     from ..report.write import summary_json, write_outputs
     from .. import registry
     from ..uq.executor import make_executor
@@ -126,13 +127,13 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
             choose_strategy(prepared_law(name), FitOptions(strategy=fit_strategy))
     stages = Stages(quiet=quiet)
     inputs = [("--data", d) for d in given_data] + [("--models", given) for given in loaded.values()]
-    with StagedFolder(out_dir, "run", inputs=inputs) as staging:
+    with StagedFolder(out_dir, "run", inputs=inputs) as staging, FigurePool() as figure_pool:
         with make_executor(workers=workers, scheduler=address, timeout=scheduler_timeout) as executor:
             result = run_study(data, column_map, options, executor, stages)
         with stages.stage("report"):
-            equations = {n: model_equations(registry.model(n)) for n in result.models}
             result.summary["provenance"]["timings"] = stages.timings
-            write_outputs(result, staging.path, equations)
+            write_outputs(result, staging.path, lambda: {n: model_equations(registry.model(n)) for n in result.models},
+                          pool=figure_pool)
         stages.timings["total"] = stages.total()
         write_text(staging.path / "summary.json", summary_json(result.summary))
     if not quiet:

@@ -10,11 +10,13 @@ import csv
 import io
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from . import figures as F
+from .pool import FigurePool, _Drawing, draw
 from ..atomic import write_bytes, write_text
 from ..data.validate import READER_COLUMNS
 from .html import FigureItem, render
@@ -143,15 +145,22 @@ def applications_csv(result) -> str:
     return buf.getvalue()
 
 
-def build_figures(result) -> list[FigureItem]:
-    """All figures of the study in report order (paper figure numbers in the titles)."""
+def build_figures(result, pool: FigurePool | None = None) -> list[FigureItem]:
+    """All figures of the study in report order (paper figure numbers in the titles), drawn
+    by ``pool``'s worker processes when one is given, else in this process (the same PNG
+    bytes either way)."""
+    return draw(_figure_items(result), pool)
+
+
+def _figure_items(result) -> list[FigureItem]:
+    """The figures of :func:`build_figures` with a :class:`_Drawing` in place of each PNG."""
     items: list[FigureItem] = []
     models = result.models
     n_used = int(np.isfinite(result.mean_cof).sum())
     items.append(FigureItem(
         "mean_cof_histogram.png", "Mean coefficient of friction per application (paper Fig. 8a)",
         f"Histogram of the mean measured COF of each of the {n_used} applications: the Coulomb law's "
-        "parameter and the aleatory input of its study.", F.mean_cof_histogram(result.mean_cof)))
+        "parameter and the aleatory input of its study.", _Drawing(F.mean_cof_histogram, result.mean_cof)))
     for name, ms in models.items():
         p = ms.summary["p_stable"]
         items.append(FigureItem(
@@ -161,14 +170,14 @@ def build_figures(result) -> list[FigureItem]:
             + (f"The curves at max Re = 0 give P(stable) = {p['nominal']:.3f} with the α = 0 interval "
                f"[{p['min']:.3f}, {p['max']:.3f}]." if p.get("determined", True) else
                f"P(stable) is not determined: {ms.summary['adequacy']['sentence']}"),
-            F.stability_cdfs(f"{ms.label} friction model", ms.nominal, ms.lower, ms.upper, p)))
+            _Drawing(F.stability_cdfs, f"{ms.label} friction model", ms.nominal, ms.lower, ms.upper, p)))
     for name, ms in models.items():
         if "similarity" in ms.summary or ms.summary.get("friction_law_states"):
             items.append(FigureItem(
                 f"parameters_{name}.png", f"{ms.label}: identified parameters (paper Fig. 12)",
                 "Histograms of the friction-law parameters identified per application, in model units "
                 "(the aleatory input of the study).",
-                F.parameter_histograms(f"{ms.label} law parameters", ms.params_model, ms.units)))
+                _Drawing(F.parameter_histograms, f"{ms.label} law parameters", ms.params_model, ms.units)))
     for name, ms in models.items():
         if ms.fe is not None and ms.fe.map is not None:
             items.append(_map_item(name, ms))
@@ -181,26 +190,26 @@ def build_figures(result) -> list[FigureItem]:
                                     f"(paper Figs. 9, 13)",
                 "Measured minus modelled signal over the application (left) and its histogram (right). "
                 "The range of the bias is the application's model-error band.",
-                F.bias_terms(f"{ms.label}, application #{ex['application']}", _time_of(ex, name), b,
+                _Drawing(F.bias_terms, f"{ms.label}, application #{ex['application']}", _time_of(ex, name), b,
                              _units(ms))))
     if len(models) > 1:
         items.append(FigureItem(
             "comparison_nominal.png", "Nominal max Re(λ) of the friction models (paper Fig. 15)",
             "Histograms and CDFs of the nominal max Re: the aleatory part of the uncertainty per model.",
-            F.nominal_comparison({ms.label: ms.nominal for ms in models.values()})))
+            _Drawing(F.nominal_comparison, {ms.label: ms.nominal for ms in models.values()})))
         mu_bias = {models[n].label: b["mu"] for n, b in ex.get("biases", {}).items() if "mu" in b}
         if len(mu_bias) > 1:
             items.append(FigureItem(
                 "comparison_bias.png", f"COF bias of application #{ex['application']} (paper Fig. 16)",
                 "The constant Coulomb COF cannot follow the time dependence of the measured COF; a law "
                 "with friction dynamics leaves a smaller, even bias and so a narrower band.",
-                F.bias_comparison(f"application #{ex['application']}",
+                _Drawing(F.bias_comparison, f"application #{ex['application']}",
                                   {models[n].label: _time_of(ex, n) for n in ex.get("biases", {})}, mu_bias)))
         items.append(FigureItem(
             "comparison_bands.png", "Polymorphic uncertainty of the friction models (paper Fig. 17)",
             "Nominal and bounding CDFs of each model in one plot: the gap between a model's dashed curves "
             "at max Re = 0 is its model-error interval of P(stable).",
-            F.band_comparison({ms.label: (ms.nominal, ms.lower, ms.upper) for ms in models.values()})))
+            _Drawing(F.band_comparison, {ms.label: (ms.nominal, ms.lower, ms.upper) for ms in models.values()})))
     items += _similarity_figures(models)
     fz = {}
     for ms in models.values():
@@ -213,7 +222,7 @@ def build_figures(result) -> list[FigureItem]:
         "Membership function of P(stable) from the α-cuts of the model-error bands (transformation-method "
         "grid over each band); bars: the sampling interval of the nominal value from the finite, serially "
         "dependent sequence of applications (the wider of block bootstrap and sequence model).",
-        F.fuzzy_membership(fz)))
+        _Drawing(F.fuzzy_membership, fz)))
     items.append(FigureItem(
         "sampling_se.png", "Standard error of P(stable) against the bootstrap block length",
         "Moving-block bootstrap standard error at fixed block lengths (points), the block length the study "
@@ -221,7 +230,7 @@ def build_figures(result) -> list[FigureItem]:
         "determine the model's memory, which then does not set the headline). A curve that still rises at the "
         "longest blocks is memory comparable to the sequence: there the bootstrap alone understates the "
         "interval and the sequence model sets the headline.",
-        F.sampling_se({ms.label: ms.summary["sampling"] for ms in models.values()})))
+        _Drawing(F.sampling_se, {ms.label: ms.summary["sampling"] for ms in models.values()})))
     return items
 
 
@@ -246,7 +255,7 @@ def _similarity_figures(models: dict) -> list[FigureItem]:
                    f"steady state μ₀, P(stable) = {frozen['p_stable']:.3f})"
                    if frozen and math.isfinite(frozen.get("p_stable") or float("nan")) else "")
                 + "; large f: the coefficient follows its steady-state characteristic at once.",
-                F.time_scale_sweep(f"{ms.label} law: rates × f", sweep), section="similarity"))
+                _Drawing(F.time_scale_sweep, f"{ms.label} law: rates × f", sweep), section="similarity"))
         ref = ms.summary.get("reference_sensitivity") or {}
         if ref.get("available"):
             items.append(FigureItem(
@@ -254,7 +263,7 @@ def _similarity_figures(models: dict) -> list[FigureItem]:
                 f"Every application's law mapped with one factor s = q_model / q_ref for a range of q_ref "
                 f"({ref.get('quantity')}, tribometer units, over the applications' own range); the square marks the "
                 "median (the default), the lines the other operating-point choices.",
-                F.reference_sensitivity(f"{ms.label} law: reference value of the similarity", ref),
+                _Drawing(F.reference_sensitivity, f"{ms.label} law: reference value of the similarity", ref),
                 section="similarity"))
     return items
 
@@ -277,7 +286,7 @@ def _map_item(name: str, ms) -> FigureItem:
                f"eigenvalue on the grid, coloured by its growth rate. Evaluated with the reduced model "
                f"(d = {reduced.get('dimension')}).{error}")
     title = f"{ms.label}: stability map of the FE brake"
-    return FigureItem(f"stability_map_{name}.png", title, caption, map_figure(smap, title))
+    return FigureItem(f"stability_map_{name}.png", title, caption, _Drawing(map_figure, smap, title))
 
 
 def _units(ms) -> dict:
@@ -291,16 +300,24 @@ def failures(result) -> list[dict]:
             for ms in result.models.values() for r, v in zip(ms.records, np.isfinite(ms.nominal)) if not v]
 
 
-def write_outputs(result, out_dir: str | Path, equations: dict | None = None) -> dict[str, Path]:
-    """Write every output file of ``result`` into ``out_dir``; returns name -> path."""
+def write_outputs(result, out_dir: str | Path, equations=None, pool: FigurePool | None = None) -> dict[str, Path]:
+    """Write every output file of ``result`` into ``out_dir``; returns name -> path.
+
+    ``equations``: model -> [(title, text)] for the report, or a function returning that
+    (called while ``pool``, a :class:`FigurePool`, draws the figures)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths: dict[str, Path] = {}
-    figs = build_figures(result)
+    items = _figure_items(result)
+    pending = pool.submit([it.png for it in items]) if pool is not None else None
+    equations = equations() if callable(equations) else equations
+    csv_text = applications_csv(result)
+    pngs = pending.result() if pending is not None else [d() for d in (it.png for it in items)]
+    figs = [replace(it, png=png) for it, png in zip(items, pngs)]
     for fig in figs:
         paths[fig.name] = write_bytes(out / fig.name, fig.png)
     result.summary["outputs"] = ["summary.json", "applications.csv", "report.html"] + [f.name for f in figs]
-    paths["applications.csv"] = write_text(out / "applications.csv", applications_csv(result))
+    paths["applications.csv"] = write_text(out / "applications.csv", csv_text)
     labels = {n: ms.label for n, ms in result.models.items()}
     html = render(_clean(result.summary), figs, equations or {}, labels, failures(result))
     paths["report.html"] = write_text(out / "report.html", html)

@@ -1,0 +1,123 @@
+"""Figures drawn in worker processes, so the report does not wait for them one by one.
+
+A figure is a :class:`_Drawing`: a module-level drawing function of :mod:`.figures` (or
+another module) and its plain arguments (arrays, dicts, strings), which pickle. A
+:class:`FigurePool` is started before the study (its workers import matplotlib while the
+study runs on the other core) and draws every figure of the report at once; the PNG
+bytes are the same as drawn in this process (the same code, the same Agg canvas, no
+state shared between figures). Where worker processes cannot be started or die (or a
+drawing does not pickle), the figure is drawn here instead; an error of a drawing
+function itself then propagates as it would in this process.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import concurrent.futures.process
+import multiprocessing
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class _Drawing:
+    """``fn(*args)`` -> PNG bytes, not drawn yet (picklable when ``fn`` is module-level)."""
+
+    fn: Callable
+    args: tuple
+
+    def __init__(self, fn: Callable, *args):
+        object.__setattr__(self, "fn", fn)
+        object.__setattr__(self, "args", args)
+
+    def __call__(self) -> bytes:
+        return self.fn(*self.args)
+
+
+def _call(drawing: _Drawing) -> bytes:
+    return drawing()
+
+
+def _ready() -> bool:
+    """Worker start-up: import the figure code (matplotlib) and draw a small figure (fonts,
+    text layout caches) before the first figure of the report is asked for."""
+    from . import figures
+
+    figures.mean_cof_histogram([0.4, 0.5])
+    return True
+
+
+def usable_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+class _Pending:
+    """The PNG bytes of submitted drawings, in submission order (:meth:`result`)."""
+
+    def __init__(self, drawings: list, futures: list | None):
+        self.drawings, self.futures = drawings, futures
+
+    def result(self) -> list[bytes]:
+        if self.futures is None:
+            return [d() for d in self.drawings]
+        out = []
+        for drawing, future in zip(self.drawings, self.futures):
+            try:
+                out.append(future.result())
+            except Exception:  # the worker died, or the drawing did not pickle: draw it here (a
+                out.append(drawing())  # drawing's own error then propagates as it would here)
+        return out
+
+
+class FigurePool:
+    """Worker processes (``spawn``) that draw figures; a context manager.
+
+    ``workers``: number of processes (default: the usable CPUs, at most 2 — the report has
+    about a dozen figures of 0.1–0.5 s each). With one usable CPU, or ``workers=0``, no
+    process is started and :meth:`submit` draws in this process.
+    """
+
+    def __init__(self, workers: int | None = None):
+        n = min(2, usable_cpus()) if workers is None else int(workers)
+        self.workers = n if n > 1 or workers is not None else 0
+        self._pool = None
+        if self.workers > 0:
+            try:
+                self._pool = concurrent.futures.ProcessPoolExecutor(
+                    max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"))
+                self._warm = [self._pool.submit(_ready) for _ in range(self.workers)]
+            except (OSError, RuntimeError):
+                self._pool = None
+
+    def submit(self, drawings: list[_Drawing]) -> _Pending:
+        """Start drawing ``drawings``; ``.result()`` gives their PNG bytes in order."""
+        drawings = list(drawings)
+        if self._pool is None:
+            return _Pending(drawings, None)
+        try:
+            return _Pending(drawings, [self._pool.submit(_call, d) for d in drawings])
+        except (concurrent.futures.process.BrokenProcessPool, RuntimeError, OSError):
+            return _Pending(drawings, None)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def draw(items: list, pool: FigurePool | None = None) -> list:
+    """``items`` (:class:`~.html.FigureItem` whose ``png`` is a :class:`_Drawing`) with their PNG bytes."""
+    from dataclasses import replace
+
+    pending = pool.submit([it.png for it in items]) if pool is not None else _Pending([it.png for it in items], None)
+    return [replace(it, png=png) for it, png in zip(items, pending.result())]

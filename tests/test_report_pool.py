@@ -1,0 +1,42 @@
+"""Figures drawn by worker processes are the figures drawn here, byte for byte."""
+
+import numpy as np
+import pytest
+
+from modelgen.report import figures as F
+from modelgen.report.html import FigureItem
+from modelgen.report.pool import FigurePool, _Drawing, draw
+
+
+def _items():
+    rng = np.random.default_rng(4)
+    nominal, lower = rng.normal(-1.0, 1.0, 80), rng.normal(-1.5, 1.0, 80)
+    p = {"nominal": 0.8, "min": 0.6, "max": 0.9}
+    return [FigureItem("a.png", "A", "", _Drawing(F.mean_cof_histogram, rng.uniform(0.3, 0.5, 50))),
+            FigureItem("b.png", "B", "", _Drawing(F.stability_cdfs, "t", nominal, lower, lower + 1.0, p)),
+            FigureItem("c.png", "C", "", _Drawing(F.nominal_comparison, {"x": nominal, "y": lower}))]
+
+
+def test_pool_draws_the_same_png_bytes_as_this_process():
+    here = draw(_items())
+    with FigurePool(workers=2) as pool:
+        assert pool.workers == 2
+        there = draw(_items(), pool)
+    assert [f.name for f in there] == ["a.png", "b.png", "c.png"]
+    assert [f.png for f in there] == [f.png for f in here]
+    assert all(f.png.startswith(b"\x89PNG") for f in there)
+
+
+def test_a_drawing_that_does_not_pickle_is_drawn_here_and_errors_propagate():
+    unpicklable = FigureItem("d.png", "D", "", _Drawing(lambda: F.mean_cof_histogram([0.4, 0.41])))
+    with FigurePool(workers=1) as pool:
+        (out,) = draw([unpicklable], pool)
+        assert out.png == F.mean_cof_histogram([0.4, 0.41])
+        with pytest.raises(KeyError):
+            draw([FigureItem("e.png", "E", "", _Drawing(F.stability_cdfs, "t", [1.0], [1.0], [1.0], {}))], pool)
+
+
+def test_no_worker_means_drawing_here():
+    pool = FigurePool(workers=0)
+    assert pool.workers == 0
+    assert [f.png for f in draw(_items(), pool)] == [f.png for f in draw(_items())]
