@@ -11,7 +11,8 @@ pyarrow streaming CSV reader) and validates everything: file-level problems rais
 :class:`~modelgen.errors.DataFileError` at once, per-application problems are recorded
 in the index. :meth:`Procedure.applications` streams the file again and yields one
 :class:`Application` at a time, so memory stays bounded by one application plus one
-batch whatever the file size.
+batch whatever the file size. A large file's validated index is kept in the cache and
+read instead of validating again while the file is unchanged (:func:`_cached_index`).
 
 Row numbers in messages count data rows from 1 (in a CSV file, row N is line N + 1).
 """
@@ -408,7 +409,7 @@ def _parquet_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
     import pyarrow.parquet as pq
 
     try:
-        pf = pq.ParquetFile(path)
+        pf = pq.ParquetFile(path, memory_map=True)
         schema = pf.schema_arrow
     except (pa.ArrowException, OSError) as exc:
         raise DataFileError(f"not a readable Parquet file ({_brief(exc)})", source=str(path)) from None
@@ -663,6 +664,82 @@ def _spread(values) -> dict | None:
     return {"min": float(values.min()), "median": float(np.median(values)), "max": float(values.max())}
 
 
+#: files with at least this many rows keep their validated index in the cache (smaller
+#: ones validate in milliseconds)
+INDEX_CACHE_MIN_ROWS = 100_000
+#: bump when the pickled index changes shape
+INDEX_VERSION = 1
+#: the modules whose code decides the index: an edit to any of them invalidates every entry
+_INDEX_CODE = ("read", "validate", "contact", "spikes", "timegrid", "options", "reasons")
+_CODE_HASH: list = []
+
+
+def _code_hash() -> str:
+    if not _CODE_HASH:
+        from .. import staleness
+
+        here = Path(__file__).parent
+        _CODE_HASH.append(staleness.inputs_hash((f"{m}.py", here / f"{m}.py") for m in _INDEX_CODE))
+    return _CODE_HASH[0]
+
+
+def _file_identity(path: Path) -> tuple:
+    """What says the file is the one that was validated: device, inode, size, mtime (ns)."""
+    st = os.stat(path)
+    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+def _index_path(path: Path, columns: dict, options: ReadOptions) -> Path:
+    import json
+
+    from .. import paths
+
+    key = json.dumps({"path": str(path.resolve()), "columns": columns, "options": options.describe(),
+                      "version": INDEX_VERSION, "code": _code_hash()}, sort_keys=True, default=str)
+    return paths.cache_dir() / "data" / f"index-{hashlib.sha256(key.encode()).hexdigest()[:24]}.pickle"
+
+
+def _cached_index(path: Path, columns: dict, options: ReadOptions):
+    """``(index, sha256)`` of a file validated before with the same columns, options and
+    reader code, while its identity (:func:`_file_identity`) is unchanged; else None. An
+    entry that does not load (truncated, another version) is removed."""
+    import contextlib
+    import pickle
+
+    try:
+        entry = _index_path(path, columns, options)
+        if not entry.is_file():
+            return None
+        with entry.open("rb") as handle:
+            held = pickle.load(handle)
+        if held.get("identity") != _file_identity(path):
+            return None
+        index, sha = held["index"], held["sha256"]
+        if not (isinstance(index, list) and all(isinstance(a, ApplicationSummary) for a in index)
+                and isinstance(sha, str)):
+            raise ValueError("not an index")
+        return index, sha
+    except Exception:  # a corrupt or foreign entry only costs the validation
+        with contextlib.suppress(Exception):
+            entry.unlink()
+        return None
+
+
+def _store_index(path: Path, columns: dict, options: ReadOptions, index: list, sha256: str) -> None:
+    import pickle
+
+    from ..atomic import write_bytes
+
+    try:
+        identity = _file_identity(path)
+        blob = pickle.dumps({"identity": identity, "index": index, "sha256": sha256},
+                            protocol=pickle.HIGHEST_PROTOCOL)
+        if _file_identity(path) == identity:     # not changed while hashed
+            write_bytes(_index_path(path, columns, options), blob, fsync=False)
+    except (OSError, pickle.PicklingError):
+        pass  # an unwritable cache only costs time
+
+
 class Procedure:
     """A validated tribometer procedure on disk.
 
@@ -678,11 +755,17 @@ class Procedure:
         self.options = ReadOptions.coerce(options)
         self.format = _file_format(self.path)
         _check_readable(self.path)
+        self._sha256: str | None = None
+        cached = _cached_index(self.path, self.columns, self.options)
+        if cached is not None:
+            self.index, self._sha256 = cached
+            return
         self.index: list[ApplicationSummary] = [
             _summarise(app_id, arrays, first_row, self.options)
             for app_id, arrays, first_row in self._runs()
         ]
-        self._sha256: str | None = None
+        if sum(a.n_samples for a in self.index) >= INDEX_CACHE_MIN_ROWS:
+            _store_index(self.path, self.columns, self.options, self.index, self.sha256)
 
     def _runs(self) -> Iterator[tuple[int, dict, int]]:
         """(id, column -> float64 (n,), first row) of every application, streamed from the file."""
@@ -724,6 +807,11 @@ class Procedure:
         complete, offset subtracted if asked); ``False``: every row as in the file.
         """
         for summary, (app_id, arrays, first_row) in zip(self.index, self._runs()):
+            if (app_id, first_row, len(arrays["time"])) != (summary.id, summary.first_row, summary.n_samples):
+                raise DataFileError(f"the file changed since it was opened (application {app_id} at row {first_row} "
+                                    f"has {len(arrays['time'])} rows; the index has application {summary.id} at row "
+                                    f"{summary.first_row} with {summary.n_samples}): open it again",
+                                    source=str(self.path))
             data = apply_preparation(arrays, summary.preparation) if analysed else arrays
             absent = summary.preparation.absent if summary.preparation is not None else ()
             yield Application(id=app_id, rate_hz=summary.rate_hz, status=summary.status,
