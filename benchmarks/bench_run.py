@@ -1,15 +1,28 @@
-"""Wall time of the default study: 461 applications, both models, 5 alpha-levels, bootstrap.
+"""Wall time, CPU time and peak memory of the default study, per stage, against a baseline.
 
 Runs ``modelgen run`` in fresh processes:
 
 * cold: an empty cache (``MODELGEN_CACHE_DIR``), so the synthetic procedure, the symbolic
-  derivation and the compiled evaluators are all rebuilt;
+  derivation, the compiled evaluators and the procedure's validated index are all rebuilt;
 * warm: the same cache again (what a user sees from the second run on).
 
-Prints per-stage times from summary.json and the ratio to the targets (warm <= 20 s,
-cold <= 60 s on a 2-core machine). Usage::
+Each is run ``--repeat`` times (default 3) and the medians are printed: per stage the wall
+time and the main process's CPU time (summary.json ``provenance.timings`` and
+``cpu_timings``), the whole process's wall time, its CPU time (worker processes included)
+and the peak resident size of its largest process. The load average is printed at the
+start and the end: on a busy machine the wall time measures the other programs too, the
+CPU time much less so.
 
-    python benchmarks/bench_run.py [--workers N] [--repeat K]
+``--baseline-python PY``: the same runs with another installation of modelgen (e.g. a
+virtual environment holding the previous implementation), interleaved with the current one
+so both see the same load; the ratios baseline / current are printed per row.
+``--scale K``: also one warm run on a procedure of K x 461 applications (peak memory).
+
+Targets (issue 21, a quiet 2-core machine): warm <= 5 s, cold <= 12 s; ``data`` (warm)
+<= 0.3 s, ``identification`` <= 2.5 s, ``report`` <= 1 s; peak memory <= 500 MB, 5 x
+applications <= 1 GB. Usage::
+
+    python benchmarks/bench_run.py [--repeat 3] [--baseline-python /path/to/venv/bin/python] [--scale 5]
 """
 
 from __future__ import annotations
@@ -17,54 +30,153 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-TARGETS = {"cold": 60.0, "warm": 20.0}
+TARGETS = {"cold": 12.0, "warm": 5.0}
+STAGE_TARGETS = {"data": 0.3, "identification": 2.5, "report": 1.0}   # warm runs
+MEMORY_TARGET_MB = {"default": 500.0, "scaled": 1000.0}
 
 
-def run_once(cache: Path, out: Path, workers: int | None) -> tuple[float, dict]:
-    env = dict(os.environ, MODELGEN_CACHE_DIR=str(cache))
-    cmd = [sys.executable, "-m", "modelgen", "run", "--out", str(out), "--quiet"]
-    if workers:
-        cmd += ["--workers", str(workers)]
+def run_once(python: str, cache: Path, out: Path, data: Path | None = None) -> dict:
+    """One ``modelgen run`` in a child process: wall, CPU (with its workers), peak RSS, summary."""
+    env = dict(os.environ, MODELGEN_CACHE_DIR=str(cache), MPLBACKEND="Agg")
+    cmd = [python, "-m", "modelgen", "run", "--out", str(out), "--quiet"]
+    if data is not None:
+        cmd += ["--data", str(data)]
     t0 = time.perf_counter()
-    subprocess.run(cmd, env=env, check=True)
+    proc = subprocess.Popen(cmd, env=env, cwd=tempfile.gettempdir())
+    _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t0
-    return wall, json.loads((out / "summary.json").read_text())
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed with status {os.waitstatus_to_exitcode(status)}")
+    summary = json.loads((out / "summary.json").read_text())
+    return {"wall": wall, "cpu": usage.ru_utime + usage.ru_stime, "rss_mb": usage.ru_maxrss / 1024.0,
+            "summary": summary}
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--workers", type=int, default=None, help="local worker processes (default: in-process)")
-    parser.add_argument("--repeat", type=int, default=2, help="warm runs (the best is reported)")
-    args = parser.parse_args()
-    with tempfile.TemporaryDirectory(prefix="modelgen-bench-") as tmp:
-        cache = Path(tmp) / "cache"
-        rows = []
-        wall, summary = run_once(cache, Path(tmp) / "cold", args.workers)
-        rows.append(("cold", wall, summary))
-        warm = [run_once(cache, Path(tmp) / f"warm{k}", args.workers) for k in range(args.repeat)]
-        wall, summary = min(warm, key=lambda x: x[0])
-        rows.append(("warm", wall, summary))
-    print(f"default study, executor: {'in-process' if not args.workers else f'{args.workers} processes'}")
-    stages = list(rows[0][2]["provenance"]["timings"])
-    print(f"{'stage':<38}" + "".join(f"{name:>10}" for name, _, _ in rows))
-    for stage in stages:
-        print(f"{stage:<38}" + "".join(f"{s['provenance']['timings'].get(stage, float('nan')):>10.2f}"
-                                       for _, _, s in rows))
-    print(f"{'wall (process)':<38}" + "".join(f"{wall:>10.2f}" for _, wall, _ in rows))
-    for name, wall, _ in rows:
-        print(f"{name}: {wall:.1f} s, target {TARGETS[name]:.0f} s, ratio {wall / TARGETS[name]:.2f}"
-              f" ({'meets' if wall <= TARGETS[name] else 'misses'} the target)")
-    r = rows[-1][2]["results"]
+def _median(runs: list[dict], key) -> float:
+    values = [key(r) for r in runs]
+    values = [v for v in values if v == v]
+    return statistics.median(values) if values else float("nan")
+
+
+def _stage(kind: str, name: str):
+    def get(run):
+        return run["summary"]["provenance"].get(kind, {}).get(name, float("nan"))
+    return get
+
+
+def _load() -> str:
+    one, five, fifteen = os.getloadavg()
+    return f"load average {one:.2f} {five:.2f} {fifteen:.2f} ({os.cpu_count()} CPUs)"
+
+
+def _table(label: str, runs: dict[str, list[dict]], base: dict[str, list[dict]] | None) -> None:
+    """Median per stage (wall / CPU) for cold and warm, with the baseline and its ratio."""
+    stages = list(dict.fromkeys(s for kind in runs.values() for r in kind
+                                for s in r["summary"]["provenance"]["timings"]))
+    print(f"\n{label}: medians of {', '.join(f'{len(v)} {k}' for k, v in runs.items())} runs "
+          f"(wall s / main-process CPU s{'; baseline; ratio baseline/current of the wall' if base else ''})")
+    head = f"{'stage':<38}"
+    for kind in runs:
+        head += f"{kind + ' wall':>11}{kind + ' cpu':>10}" + (f"{'base ' + kind:>12}{'ratio':>7}" if base else "")
+    print(head)
+
+    def row(name, wall, cpu):
+        line = f"{name:<38}"
+        for kind, rs in runs.items():
+            w, c = _median(rs, wall), _median(rs, cpu)
+            line += f"{w:>11.2f}{c:>10.2f}"
+            if base:
+                b = _median(base[kind], wall)
+                line += f"{b:>12.2f}{(b / w if w > 0 else float('nan')):>7.2f}"
+        print(line)
+
+    for s in stages:
+        row(s, _stage("timings", s), _stage("cpu_timings", s))
+    row("process (wall; CPU incl. workers)", lambda r: r["wall"], lambda r: r["cpu"])
+    row("peak RSS, largest process (MB)", lambda r: r["rss_mb"], lambda r: float("nan"))
+
+
+def _verdicts(runs: dict, scaled: dict | None, scale: int) -> None:
+    """Medians against the issue's targets, memory, the study's numbers (and whether they
+    equal the baseline's)."""
+    cur = runs["current"]
+    for kind in ("cold", "warm"):
+        wall = _median(cur[kind], lambda r: r["wall"])
+        cpu = _median(cur[kind], lambda r: r["cpu"])
+        line = (f"{kind}: {wall:.1f} s wall ({cpu:.1f} s CPU), target {TARGETS[kind]:.0f} s, ratio "
+                f"{wall / TARGETS[kind]:.2f} ({'meets' if wall <= TARGETS[kind] else 'misses'} the target)")
+        if "baseline" in runs:
+            b = _median(runs["baseline"][kind], lambda r: r["wall"])
+            bc = _median(runs["baseline"][kind], lambda r: r["cpu"])
+            line += f"; baseline {b:.1f} s wall ({bc:.1f} s CPU): {b / wall:.2f}x wall, {bc / cpu:.2f}x CPU"
+        print(line)
+    for stage, target in STAGE_TARGETS.items():
+        w = _median(cur["warm"], _stage("timings", stage))
+        c = _median(cur["warm"], _stage("cpu_timings", stage))
+        print(f"warm {stage}: {w:.2f} s wall, {c:.2f} s CPU (main process), target {target:g} s "
+              f"({'meets' if w <= target else 'misses'} by the wall time, "
+              f"{'meets' if c <= target else 'misses'} by the CPU time)")
+    rss = _median(cur["warm"], lambda r: r["rss_mb"])
+    print(f"peak memory, default study: {rss:.0f} MB (largest process), target {MEMORY_TARGET_MB['default']:.0f} MB")
+    if scaled is not None:
+        print(f"peak memory, {scale} x applications "
+              f"({scaled['summary']['data']['n_applications']}): {scaled['rss_mb']:.0f} MB, "
+              f"{scaled['wall']:.1f} s wall, target {MEMORY_TARGET_MB['scaled']:.0f} MB")
+    r = cur["warm"][-1]["summary"]["results"]
     for model, res in r.items():
         p = res["p_stable"]
         print(f"{model}: P(stable) {p['nominal']:.4f} [{p['min']:.4f}, {p['max']:.4f}], "
               f"{res['n_applications']} used, {res['n_failed']} excluded")
+    if "baseline" in runs:
+        same = all(json.dumps(a["summary"]["results"], sort_keys=True) == json.dumps(b["summary"]["results"],
+                                                                                     sort_keys=True)
+                   for a, b in zip(runs["current"]["warm"], runs["baseline"]["warm"]))
+        print(f"results (summary.json 'results') identical to the baseline's: {same}")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=3, help="runs of each kind (medians; default 3)")
+    parser.add_argument("--cold", type=int, default=None, help="cold runs (default: --repeat)")
+    parser.add_argument("--baseline-python", default=None, help="python of an installation of the previous version")
+    parser.add_argument("--scale", type=int, default=0, help="also a warm run on K x 461 applications (memory)")
+    args = parser.parse_args()
+    print(f"start: {_load()}", flush=True)
+    n_cold = args.repeat if args.cold is None else args.cold
+    impls = {"current": sys.executable}
+    if args.baseline_python:
+        impls["baseline"] = args.baseline_python
+    runs = {name: {"cold": [], "warm": []} for name in impls}
+    with tempfile.TemporaryDirectory(prefix="modelgen-bench-") as tmp:
+        tmp = Path(tmp)
+        caches = {name: [tmp / f"cache-{name}-{k}" for k in range(n_cold)] for name in impls}
+        for k in range(n_cold):                    # cold runs, the implementations interleaved
+            for name, python in impls.items():
+                runs[name]["cold"].append(run_once(python, caches[name][k], tmp / f"{name}-cold{k}"))
+        for k in range(args.repeat):               # warm runs on the first cold run's cache
+            for name, python in impls.items():
+                runs[name]["warm"].append(run_once(python, caches[name][0], tmp / f"{name}-warm{k}"))
+        scaled = None
+        if args.scale > 1:
+            data = tmp / f"procedure-x{args.scale}.parquet"
+            env = dict(os.environ, MODELGEN_CACHE_DIR=str(caches["current"][0]))
+            subprocess.run([sys.executable, "-m", "modelgen", "data", "synth", "--out", str(data),
+                            "--applications", str(461 * args.scale), "--artefacts", "none"],
+                           env=env, check=True, stdout=subprocess.DEVNULL)
+            run_once(sys.executable, caches["current"][0], tmp / "scaled-cold", data)   # validates, caches
+            scaled = run_once(sys.executable, caches["current"][0], tmp / "scaled-warm", data)
+    print(f"end: {_load()}")
+    _table("current", runs["current"], runs.get("baseline"))
+    if "baseline" in runs:
+        _table("baseline", runs["baseline"], None)
+    _verdicts(runs, scaled, args.scale)
     return 0
 
 

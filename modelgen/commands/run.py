@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import click
 
 from . import options as opt
@@ -135,6 +137,8 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
             write_outputs(result, staging.path, lambda: {n: model_equations(registry.model(n)) for n in result.models},
                           pool=figure_pool)
         stages.timings["total"] = stages.total()
+        stages.cpu["total"] = time.process_time()
+        result.summary["provenance"]["cpu_timings"] = stages.cpu
         write_text(staging.path / "summary.json", summary_json(result.summary))
     if not quiet:
         for name, r in result.summary["results"].items():

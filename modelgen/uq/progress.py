@@ -1,6 +1,8 @@
 """Stage timing and progress: a tqdm bar on a terminal, plain log lines otherwise.
 
-``Stages`` records wall time per stage (seconds) for the summary's provenance.
+``Stages`` records wall time per stage (seconds) for the summary's provenance, and the
+CPU time of this process per stage (``cpu``: on a busy machine the wall time measures the
+other programs too).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ class Stages:
         self.quiet = quiet
         self.stream = stream if stream is not None else sys.stderr
         self.timings: dict[str, float] = {}
+        self.cpu: dict[str, float] = {}
         self._start = time.perf_counter()
 
     @property
@@ -35,7 +38,7 @@ class Stages:
     def stage(self, name: str, total: int | None = None, unit: str = "task"):
         """Context yielding ``advance(k)`` (``k`` more of ``total`` items of ``unit`` done); the
         elapsed time is stored under ``name``."""
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         bar = None
         done = [0]
         if not self.quiet and self.tty and total:
@@ -57,6 +60,7 @@ class Stages:
                 bar.close()
             dt = time.perf_counter() - t0
             self.timings[name] = self.timings.get(name, 0.0) + dt
+            self.cpu[name] = self.cpu.get(name, 0.0) + time.process_time() - c0
         self.log(f"{name}: done in {dt:.2f} s")
 
     def total(self) -> float:

@@ -527,6 +527,25 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
     stages = stages or Stages(quiet=True)
     executor = executor or Executor()
     options, models, sources = _load_models(options, stages)
+    with _small_blas(models):
+        return _run(data, columns, options, executor, stages, models, sources)
+
+
+def _small_blas(models: dict):
+    """One BLAS thread for a study of symbolic models: its arrays are small (one application,
+    a few thousand parameter sets), where waking BLAS threads costs more than the work —
+    several times the single-thread time on a busy machine. Matrix (FE) models keep the
+    BLAS default (large factorisations)."""
+    import contextlib
+
+    if any(getattr(m, "kind", "") == "matrices" for m in models.values()):
+        return contextlib.nullcontext()
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def _run(data, columns, options: StudyOptions, executor: Executor, stages: Stages, models: dict, sources: dict):
     path, procedure, apps, sims = _load_data(data, columns, options, models, stages)
     scales = {n: sim.entry for n, sim in sims.items()}
     by_model = _identify(apps, options, executor, stages)
@@ -732,6 +751,7 @@ def _summary(summaries, path, synthetic, procedure, apps, scales, models, option
             "evaluators": {n: steps[n].describe() for n in options.models},
             "executor": executor.describe(),
             "timings": stages.timings,
+            "cpu_timings": stages.cpu,
         },
     }
 
