@@ -246,3 +246,27 @@ def test_on_stamps_recovers_velocity_steps_across_jitter_and_a_rate_switch():
 def test_on_stamps_refuses_time_that_does_not_increase():
     with pytest.raises(UserError, match="time stamps must increase strictly"):
         smooth_on_stamps(np.arange(5.0), np.array([0.0, 1.0, 1.0, 2.0, 3.0]), 1.0)
+
+
+def test_compiled_pentadiagonal_solve_matches_lapack_and_refuses_what_lapack_refuses(monkeypatch):
+    from numpy.linalg import LinAlgError
+    from scipy.linalg import solveh_banded
+
+    from modelgen.identify import tvr
+
+    rng = np.random.default_rng(11)
+    n = 2000
+    ab = tvr._system(rng.uniform(0.1, 2.0, n - 2), n, 50.0, rng.uniform(0.0, 1.0, n))
+    for b in (rng.normal(size=n), rng.normal(size=(n, 7))):
+        x = tvr.solve_banded(ab, b)
+        expected = solveh_banded(ab, b, lower=True)
+        assert x.shape == expected.shape
+        np.testing.assert_allclose(x, expected, rtol=1e-10, atol=1e-12 * np.abs(expected).max())
+    assert tvr._pentadiagonal() is not None        # the test machine has a C compiler
+    bad = ab.copy()
+    bad[0, 17] = -1.0
+    with pytest.raises(LinAlgError, match="18th leading minor"):
+        tvr.solve_banded(bad, np.ones(n))
+    monkeypatch.setattr(tvr, "_pentadiagonal", lambda: None)   # no compiler: LAPACK itself
+    b = rng.normal(size=n)
+    np.testing.assert_array_equal(tvr.solve_banded(ab, b), solveh_banded(ab, b, lower=True, check_finite=False))

@@ -24,9 +24,7 @@ standard error, docs/identification.md *Standard errors*).
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import solveh_banded
-
-from .tvr import gradient_matrix
+from .tvr import gradient_matrix, solve_banded
 
 __all__ = ["equation_error_meat"]
 
@@ -69,7 +67,7 @@ def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.n
             B[:, cols] += R[:, None] * (dTheta * resid[j][:, None] - slope[:, None] * thetas[j])
         if not np.any(B):
             continue
-        P = solveh_banded(H, B, lower=True, check_finite=False)
+        P = solve_banded(H, B)
         if weights is not None:
             P = weights[:, None] * P
         meat += sigma * sigma * (P.T @ P)

@@ -27,7 +27,7 @@ Discretisation (uniform grid ``t_i = i*dt``, ``i = 0..n-1``):
 The minimiser is found by lagged diffusivity (the fixed-point form of eq. (27)):
 with ``Q_k = diag(1/sqrt((D2 u_k)^2 + eps))``, each iteration solves the symmetric
 positive-definite *pentadiagonal* system ``(I + alpha D2^T Q_k D2) u_{k+1} = f`` by a
-banded Cholesky factorisation (:func:`scipy.linalg.solveh_banded`), O(n) per iteration.
+banded Cholesky factorisation (:func:`solve_banded`: compiled, LAPACK without a compiler), O(n) per iteration.
 Each step minimises a quadratic majoriser of ``J``, so ``J`` decreases monotonically.
 Iteration stops when the relative change of the derivative ``||w_{k+1} - w_k|| / ||w_{k+1}||``
 falls below ``tol`` (not after a fixed count; ``max_iter`` only guards).
@@ -57,12 +57,54 @@ samples need a positive weight (two fix the linear part the regulariser leaves f
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import solveh_banded
 
-__all__ = ["differentiate", "smooth", "smooth_quadratic", "TVRInfo", "response", "gradient_matrix"]
+__all__ = ["differentiate", "smooth", "smooth_quadratic", "TVRInfo", "response", "gradient_matrix", "solve_banded"]
+
+
+@functools.lru_cache(maxsize=1)
+def _pentadiagonal():
+    """The compiled pentadiagonal solver (``csrc/mg_band.c``), or None without a C compiler."""
+    import ctypes
+
+    from modelgen import paths
+    from modelgen.codegen.build import load_checked
+
+    csrc = paths.csrc_dir()
+    try:
+        _, _, fns = load_checked("mg_band", [csrc / "mg_band.c"], [csrc],
+                                 {"mg_pentadiag_solve": [ctypes.c_long, ctypes.c_long] + [ctypes.c_void_p] * 3})
+    except Exception:  # no usable compiler: LAPACK (the same solution, slower at this bandwidth)
+        return None
+    fn = fns["mg_pentadiag_solve"]
+    fn.restype = ctypes.c_long
+    return fn
+
+
+def solve_banded(ab: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``scipy.linalg.solveh_banded(ab, b, lower=True)`` for the smoothers' symmetric positive
+    definite pentadiagonal systems (``ab`` (3, n) lower band form; ``b`` (n,) or (n, k)).
+
+    One compiled Cholesky sweep: LAPACK's band Cholesky makes two BLAS calls per row at
+    this bandwidth, which cost ten times the arithmetic (the identification's largest
+    cost). Without a C compiler, and for a matrix that is not positive definite (the
+    LinAlgError), LAPACK."""
+    fn = _pentadiagonal() if ab.shape[0] == 3 else None
+    if fn is None:
+        return solveh_banded(ab, b, lower=True, check_finite=False)
+    a = np.ascontiguousarray(ab, dtype=np.float64)
+    x = np.array(b, dtype=np.float64, order="C")
+    n = a.shape[1]
+    if x.shape[0] != n or x.ndim > 2:
+        return solveh_banded(ab, b, lower=True, check_finite=False)
+    work = np.empty(3 * n)
+    if fn(n, 1 if x.ndim == 1 else x.shape[1], a.ctypes.data, x.ctypes.data, work.ctypes.data):
+        return solveh_banded(ab, b, lower=True, check_finite=False)
+    return x
 
 
 @dataclass(frozen=True)
@@ -214,7 +256,7 @@ def smooth(
     for it in range(1, max_iter + 1):  # noqa: B007  (the count is reported)
         z = _second_difference(u, dt) * dt * dt  # unit-stencil second difference
         q = 1.0 / np.sqrt(z * z / dt**4 + eps)
-        u = solveh_banded(_system(q, n, stencil, fw), rhs, lower=True, check_finite=False)
+        u = solve_banded(_system(q, n, stencil, fw), rhs)
         w_new = _gradient(u, dt)
         norm = np.linalg.norm(w_new)
         change = np.linalg.norm(w_new - w) / norm if norm > 0 else 0.0
@@ -256,7 +298,7 @@ def smooth_quadratic(signal, dt: float, tau: float, weights=None) -> np.ndarray:
     n = f.size
     q = np.ones(n - 2)
     rhs = f if w is None else w * f
-    return solveh_banded(_system(q, n, tau**4 / dt**4, w), rhs, lower=True, check_finite=False)
+    return solve_banded(_system(q, n, tau**4 / dt**4, w), rhs)
 
 
 # --- non-uniform grids ------------------------------------------------------------------
@@ -354,7 +396,7 @@ def smooth_on_stamps(signal, time, alpha: float, *, eps_rel: float = 1e-2, tol: 
     for _ in range(max_iter):
         z = _apply_stencil(c, u)
         q = alpha * mid / np.sqrt(z * z + eps)
-        u = solveh_banded(_system_on_stamps(c, q, fid), rhs, lower=True, check_finite=False)
+        u = solve_banded(_system_on_stamps(c, q, fid), rhs)
         w_new = _gradient_on_stamps(u, t)
         norm = np.linalg.norm(w_new)
         change = np.linalg.norm(w_new - w) / norm if norm > 0 else 0.0
@@ -394,9 +436,11 @@ def response(u, dt: float, alpha: float | None, scale: float = 1.0, weights=None
     return _system(eps / (c * c + eps) ** 1.5, n, alpha / dt**4, w)
 
 
+@functools.lru_cache(maxsize=8)
 def gradient_matrix(n: int, dt: float):
     """The derivative operator of :func:`smooth` as a sparse (n, n) matrix (central inside,
-    second-order one-sided at the ends)."""
+    second-order one-sided at the ends). Cached (applications of one procedure share it):
+    do not modify the returned matrix."""
     from scipy.sparse import coo_matrix
 
     i = np.arange(1, n - 1)
