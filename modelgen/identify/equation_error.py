@@ -172,6 +172,15 @@ def coefficient_covariance(regressions: list, samples: np.ndarray, rcond: float,
     resid (m,)) per rate on the same ``samples`` (m,)."""
     sizes = [T.shape[1] for T, _ in regressions]
     m = samples.size
+    if meat is not None and all(T.shape[0] >= T.shape[1] for T, _ in regressions):
+        # with the meat known, the sandwich uses the Jacobian only through JᵀJ (column norms,
+        # singular values and right singular vectors): the R factors of the rates' blocks
+        # have the same JᵀJ at a fraction of the size (k × k instead of (rates · m) × k)
+        from scipy.linalg import block_diag
+
+        R = block_diag(*[np.linalg.qr(T, mode="r") for T, _ in regressions])
+        cov, _, _, _ = sandwich(R, np.zeros(R.shape[0]), None, rcond, meat=meat)
+        return cov
     J = np.zeros((m * len(regressions), sum(sizes)))
     o = 0
     for j, (T, _) in enumerate(regressions):
