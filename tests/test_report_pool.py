@@ -40,3 +40,17 @@ def test_no_worker_means_drawing_here():
     pool = FigurePool(workers=0)
     assert pool.workers == 0
     assert [f.png for f in draw(_items(), pool)] == [f.png for f in draw(_items())]
+
+
+def test_model_equations_are_read_back_from_the_cache_and_a_bad_entry_is_printed_again():
+    from modelgen import registry
+    from modelgen.report import equations
+
+    model = registry.model("hoffmann_coulomb")
+    printed = equations._symbolic_equations(model)
+    assert equations.model_equations(model) == printed
+    path = equations._cache_file(model)
+    assert path.is_file() and equations._read(path) == printed
+    path.write_text('[["a title"]]', encoding="utf-8")
+    assert equations._read(path) is None
+    assert equations.model_equations(model) == printed and equations._read(path) == printed

@@ -6,6 +6,8 @@ with sympy's unicode pretty-printer so the report needs no math renderer.
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 
 MAX_WIDTH = 110
 
@@ -72,11 +74,59 @@ def matrix_model_equations(model) -> list[tuple[str, str]]:
 def model_equations(model) -> list[tuple[str, str]]:
     """[(title, text)] for one model: friction law, first-order system, MAD matrices
     M, D, K of eq. (1), equilibrium and validity conditions. Items the symbolic model does
-    not provide are left out."""
-    import sympy
+    not provide are left out.
 
+    Pretty-printing the derivation takes sympy most of a second, so the text is kept in
+    the cache beside the derivation (:func:`_cache_file`: keyed by the derivation's own
+    cache key and this module's code) and read back while both are unchanged."""
     if getattr(model, "kind", "") == "matrices":
         return matrix_model_equations(model)
+    path = _cache_file(model)
+    cached = _read(path)
+    if cached is not None:
+        return cached
+    items = _symbolic_equations(model)
+    if path is not None:
+        from ..atomic import write_text
+
+        try:
+            write_text(path, json.dumps(items, ensure_ascii=False), fsync=False)
+        except OSError:
+            pass  # an unwritable cache only costs time
+    return items
+
+
+def _cache_file(model):
+    """``<cache>/symbolic/<derivation key>-equations-<code>.json``, or None for a model
+    without a spec (built in memory)."""
+    spec = getattr(model, "spec", None)
+    if spec is None or not getattr(spec, "hash", None):
+        return None
+    from .. import staleness
+    from ..model import cache_path
+
+    derivation = cache_path(spec)
+    code = staleness.inputs_hash([("equations.py", Path(__file__))])[:12]
+    return derivation.with_name(f"{derivation.stem}-equations-{code}.json")
+
+
+def _read(path) -> list[tuple[str, str]] | None:
+    """The cached items, or None (missing, unreadable or not a list of two strings each)."""
+    if path is None:
+        return None
+    try:
+        items = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not (isinstance(items, list) and all(isinstance(i, list) and len(i) == 2
+                                            and all(isinstance(t, str) for t in i) for i in items)):
+        return None
+    return [(title, text) for title, text in items]
+
+
+def _symbolic_equations(model) -> list[tuple[str, str]]:
+    import sympy
+
     sm = model.symbolic
     items = [_law_item(sm.friction_law)]
     lhs = sympy.Matrix([sympy.Symbol(f"d{s}/dt") for s in sm.states])
