@@ -17,6 +17,8 @@ CPU time much less so.
 virtual environment holding the previous implementation), interleaved with the current one
 so both see the same load; the ratios baseline / current are printed per row.
 ``--scale K``: also one warm run on a procedure of K x 461 applications (peak memory).
+``--fit``: also ``modelgen fit`` (the Ostermeyer law on the 461 applications, warm cache),
+``--repeat`` times per implementation (target 5 s).
 
 Targets (issue 21, a quiet 2-core machine): warm <= 5 s, cold <= 12 s; ``data`` (warm)
 <= 0.3 s, ``identification`` <= 2.5 s, ``report`` <= 1 s; peak memory <= 500 MB, 5 x
@@ -40,6 +42,7 @@ from pathlib import Path
 TARGETS = {"cold": 12.0, "warm": 5.0}
 STAGE_TARGETS = {"data": 0.3, "identification": 2.5, "report": 1.0}   # warm runs
 MEMORY_TARGET_MB = {"default": 500.0, "scaled": 1000.0}
+FIT_TARGET = 5.0
 
 
 def run_once(python: str, cache: Path, out: Path, data: Path | None = None) -> dict:
@@ -57,6 +60,18 @@ def run_once(python: str, cache: Path, out: Path, data: Path | None = None) -> d
     summary = json.loads((out / "summary.json").read_text())
     return {"wall": wall, "cpu": usage.ru_utime + usage.ru_stime, "rss_mb": usage.ru_maxrss / 1024.0,
             "summary": summary}
+
+
+def fit_once(python: str, cache: Path, out: Path) -> dict:
+    """One ``modelgen fit`` of the default procedure (warm cache): wall and CPU (children included)."""
+    env = dict(os.environ, MODELGEN_CACHE_DIR=str(cache))
+    cmd = [python, "-m", "modelgen", "fit", "--model", "hoffmann_ostermeyer", "--out", str(out), "--quiet"]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, env=env, cwd=tempfile.gettempdir(), stdout=subprocess.DEVNULL)
+    _, status, usage = os.wait4(proc.pid, 0)
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed with status {os.waitstatus_to_exitcode(status)}")
+    return {"wall": time.perf_counter() - t0, "cpu": usage.ru_utime + usage.ru_stime, "rss_mb": usage.ru_maxrss / 1024}
 
 
 def _median(runs: list[dict], key) -> float:
@@ -147,6 +162,7 @@ def main() -> int:
     parser.add_argument("--cold", type=int, default=None, help="cold runs (default: --repeat)")
     parser.add_argument("--baseline-python", default=None, help="python of an installation of the previous version")
     parser.add_argument("--scale", type=int, default=0, help="also a warm run on K x 461 applications (memory)")
+    parser.add_argument("--fit", action="store_true", help="also time `modelgen fit` on the default procedure")
     args = parser.parse_args()
     print(f"start: {_load()}", flush=True)
     n_cold = args.repeat if args.cold is None else args.cold
@@ -163,6 +179,10 @@ def main() -> int:
         for k in range(args.repeat):               # warm runs on the first cold run's cache
             for name, python in impls.items():
                 runs[name]["warm"].append(run_once(python, caches[name][0], tmp / f"{name}-warm{k}"))
+        fits = {name: [] for name in impls}
+        for k in range(args.repeat if args.fit else 0):
+            for name, python in impls.items():
+                fits[name].append(fit_once(python, caches[name][0], tmp / f"{name}-fit{k}"))
         scaled = None
         if args.scale > 1:
             data = tmp / f"procedure-x{args.scale}.parquet"
@@ -177,6 +197,14 @@ def main() -> int:
     if "baseline" in runs:
         _table("baseline", runs["baseline"], None)
     _verdicts(runs, scaled, args.scale)
+    if args.fit:
+        wall, cpu = _median(fits["current"], lambda r: r["wall"]), _median(fits["current"], lambda r: r["cpu"])
+        line = (f"fit (461 applications, Ostermeyer law): {wall:.1f} s wall ({cpu:.1f} s CPU), target "
+                f"{FIT_TARGET:g} s ({'meets' if wall <= FIT_TARGET else 'misses'} by the wall time)")
+        if "baseline" in fits:
+            b, bc = _median(fits["baseline"], lambda r: r["wall"]), _median(fits["baseline"], lambda r: r["cpu"])
+            line += f"; baseline {b:.1f} s wall ({bc:.1f} s CPU): {b / wall:.2f}x wall, {bc / cpu:.2f}x CPU"
+        print(line)
     return 0
 
 

@@ -422,10 +422,17 @@ def _parquet_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
         readers = {name: _numeric for name in SIGNALS}
         if _is_temporal(schema.field(mapping["time"]).type):
             readers["time"] = _Seconds()
-        for batch in pf.iter_batches(batch_size=BATCH_ROWS, columns=cols, use_threads=False):
-            out = {name: readers[name](batch.column(cols.index(mapping[name]))) for name in SIGNALS}
-            out["application"] = batch.column(cols.index(mapping["application"]))
-            yield out
+        groups = pf.num_row_groups
+        pf.close()
+        for group in range(groups):
+            # one memory map per row group, closed after it: the file's pages are resident
+            # (and counted in the process's memory) for one row group at a time, not the file
+            with pq.ParquetFile(path, memory_map=True) as part:
+                for batch in part.iter_batches(batch_size=BATCH_ROWS, row_groups=[group], columns=cols,
+                                               use_threads=False):
+                    out = {name: readers[name](batch.column(cols.index(mapping[name]))) for name in SIGNALS}
+                    out["application"] = batch.column(cols.index(mapping["application"]))
+                    yield out
     except (pa.ArrowException, OSError) as exc:
         raise DataFileError(f"cannot read Parquet data ({_brief(exc)})", source=str(path)) from None
 
