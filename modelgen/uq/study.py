@@ -549,6 +549,8 @@ def _run(data, columns, options: StudyOptions, executor: Executor, stages: Stage
     path, procedure, apps, sims = _load_data(data, columns, options, models, stages)
     scales = {n: sim.entry for n, sim in sims.items()}
     by_model = _identify(apps, options, executor, stages)
+    design = longrun.design_features([a.normal_force for a in apps], [a.velocity for a in apps])
+    apps = _without_samples(apps)
     pooling = _pool(by_model, options)
     steps = {n: _stability_step(n, options, executor, stages) for n in options.models}
     with stages.stage("stability"):
@@ -558,7 +560,6 @@ def _run(data, columns, options: StudyOptions, executor: Executor, stages: Stage
             ms.source = sources[n]
     _require_usable(studies, path)
     with stages.stage("statistics"):
-        design = longrun.design_features([a.normal_force for a in apps], [a.velocity for a in apps])
         summaries = {n: _summarise(ms, options, model_block_length(ms, options), design) for n, ms in studies.items()}
         for n, ms in studies.items():
             ms.summary = summaries[n]
@@ -579,6 +580,32 @@ def _run(data, columns, options: StudyOptions, executor: Executor, stages: Stage
     reader = {a.id: a.decisions() for a in procedure.index}
     return StudyResult(summary, studies, _mean_cof(apps, by_model), example,
                        np.array([int(a.id) for a in apps], dtype=np.int64), reader)
+
+
+def _without_samples(apps) -> list:
+    """The applications without their sample arrays (id, status, reason and the reader's
+    record kept): nothing after the identification reads the samples, and they are most of
+    the study's memory (92 MB for the default procedure)."""
+    from dataclasses import replace
+
+    empty = np.zeros(0)
+    out = [replace(a, time=empty, mu=empty, temperature=empty, normal_force=empty, velocity=empty) for a in apps]
+    apps.clear()
+    _trim_heap()
+    return out
+
+
+def _trim_heap() -> None:
+    """Give freed heap memory back to the system (glibc keeps the many small sample arrays'
+    memory otherwise); nothing elsewhere."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc.malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
 
 
 def _load_models(options: StudyOptions, stages: Stages):
