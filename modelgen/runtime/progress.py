@@ -1,6 +1,8 @@
 """Stage timing and progress: a tqdm bar on a terminal, periodic log lines otherwise.
 
-``Stages`` records wall time per stage (seconds) for the summary's provenance. Its lines go
+``Stages`` records wall time per stage (seconds) for the summary's provenance, and the
+CPU time of this process per stage (``cpu``: on a busy machine the wall time measures the
+other programs too). Its lines go
 through the ``modelgen.progress`` logger (:mod:`modelgen.runtime.logs`): at INFO the start
 (``<stage>: <n> <unit>s``) and end (``<stage>: done in <t> s``) of each stage and, off a
 terminal, a progress line (``<stage>: <k>/<n> <unit>s (<p> %)``) when at least
@@ -37,6 +39,7 @@ class Stages:
         self.announce = announce
         self.interval = PROGRESS_INTERVAL if interval is None else float(interval)
         self.timings: dict[str, float] = {}
+        self.cpu: dict[str, float] = {}
         self._start = time.perf_counter()
 
     @property
@@ -52,7 +55,7 @@ class Stages:
     def stage(self, name: str, total: int | None = None, unit: str = "task"):
         """Context yielding ``advance(k)`` (``k`` more of ``total`` items of ``unit`` done); the
         elapsed time is stored under ``name``."""
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         bar = None
         state = {"done": 0, "last": t0, "tenth": 0}
         if not self.quiet and self.tty and total and _log.isEnabledFor(logging.INFO):
@@ -76,6 +79,7 @@ class Stages:
                 bar.close()
             dt = time.perf_counter() - t0
             self.timings[name] = self.timings.get(name, 0.0) + dt
+            self.cpu[name] = self.cpu.get(name, 0.0) + time.process_time() - c0
         self.log(f"{name}: done in {dt:.2f} s", self.announce)
 
     def _progress(self, name: str, total: int, unit: str, state: dict) -> None:
