@@ -40,94 +40,7 @@ import numpy as np
 import scipy.io
 import scipy.sparse as sp
 
-
-MECHANICS = """\
-# Pad on an elastic disc strip: a small FE-like brake written by modelgen.fe.example
-# ({n} DOF: {n_disc} disc nodes, {n_pad} pad nodes, two displacements each).
-# Friction convention: mu enters only through the circulatory stiffness kappa_R*mu*KR (KR is
-# the friction stiffness per unit coefficient), so scaling mu scales the whole friction term.
-
-[mechanics]
-name = "pad_on_strip"
-title = "Pad on an elastic disc strip ({n} DOF)"
-kind = "matrices"
-
-[parameters]
-Omega = {{ default = 60.0, unit = "rad/s", description = "disc speed" }}
-R = {{ default = 0.15, unit = "m", description = "friction radius (v_r = Omega*R)" }}
-F_pre = {{ default = 2000.0, unit = "N", description = "normal preload of the pad" }}
-alpha_R = {{ default = 2.0, unit = "1/s", description = "Rayleigh mass-proportional damping" }}
-beta_R = {{ default = 2e-6, unit = "s", description = "Rayleigh stiffness-proportional damping" }}
-kappa_R = {{ default = 1.0, unit = "-", description = "scale of the circulatory friction stiffness" }}
-
-[friction]
-coefficient = "mu"
-force = "F_n*t"
-
-[matrices]
-M = "structure.mat:M"
-K0 = "structure.mat:K0"
-KR = "KR.npz"
-DG = "structure.mat:DG"
-KG = "structure.mat:KG"
-n = "n.mtx"
-t = "t.mtx"
-
-[symmetry]
-symmetric = ["M", "K0", "KG"]
-skew = ["DG"]
-
-[assembly]
-M = "M"
-D = "alpha_R*M + beta_R*K0 + Omega*DG"
-K = "K0 + kappa_R*mu*KR + Omega**2*KG"
-
-[contact.F_n]
-value = "F_pre"
-displacement = "n"
-unit = "N"
-
-[contact.v_r]
-value = "Omega*R"
-velocity = "-t"
-unit = "m/s"
-
-[analysis]
-region = [-300.0, 300.0, 0.0, {im_hi}]
-
-[[validity]]
-condition = "F_n > 0"
-reason = "contact open (F_n <= 0)"
-
-[[validity]]
-condition = "v_r > 0"
-reason = "not sliding (v_r <= 0)"
-"""
-
-MODEL = """\
-# The pad-on-strip example with {law} friction. The law is the shipped file {law}.toml, named
-# by its name (found among modelgen's shipped model files when none lies beside this file).
-# Friction convention: the coefficient enters only as kappa_R*mu*KR in the mechanics file
-# (no friction damping matrix), so the whole friction term scales with mu.
-[model]
-name = "pad_on_strip_{law}"
-title = "Pad on an elastic disc strip, {law} friction"
-mechanics = "pad_on_strip.toml"
-friction = "{path}"
-{defaults}"""
-
-# Ostermeyer's law tuned to this contact (friction power r = F_n v_r = 1.8e4 W): steady
-# temperature T0 + epsilon*r = 200 C, coefficient gamma*T_p/(beta + r) = 0.4, coefficient
-# time constant 1/(alpha*(beta + r)) = 0.05 s, thermal time constant 0.5 s
-OSTERMEYER_DEFAULTS = """
-[defaults]
-alpha = 1e-3
-beta = 2000.0
-gamma = 40.0
-delta = 2.0
-epsilon = 0.01
-T0 = 20.0
-"""
+from . import files
 
 
 def matrices(n_disc: int = 100, n_pad: int = 10):
@@ -201,10 +114,14 @@ def write_example(folder, n_disc: int = 100, n_pad: int = 10) -> dict[str, Path]
                          mats[key].reshape(-1, 1))
     n = mats["M"].shape[0]
     mechanics = folder / "pad_on_strip.toml"
-    mechanics.write_text(MECHANICS.format(n=n, n_disc=n_disc, n_pad=n_pad, im_hi=5000.0))
+    mechanics.write_text(files.render("pad_on_strip.toml.j2", n=n, n_disc=n_disc, n_pad=n_pad, im_hi=5000.0))
     out = {"mechanics": mechanics}
-    for law, defaults in (("coulomb", "\n[defaults]\nmu = 0.3\n"), ("ostermeyer", OSTERMEYER_DEFAULTS)):
+    # Ostermeyer's defaults are tuned to this contact (friction power r = F_n v_r = 1.8e4 W): steady
+    # temperature T0 + epsilon*r = 200 C, coefficient gamma*T_p/(beta + r) = 0.4, coefficient time
+    # constant 1/(alpha*(beta + r)) = 0.05 s, thermal time constant 0.5 s
+    for law in ("coulomb", "ostermeyer"):
         path = folder / f"pad_on_strip_{law}.toml"
-        path.write_text(MODEL.format(law=law, path=f"{law}.toml", defaults=defaults))
+        path.write_text(files.render("pad_on_strip_model.toml.j2", law=law, path=f"{law}.toml",
+                                     defaults=files.text(f"pad_on_strip_{law}_defaults.toml")))
         out[law] = path
     return out
