@@ -22,7 +22,7 @@ import numpy as np
 
 from .covariance import sandwich
 
-__all__ = ["Solution", "solve", "covariance", "correlation_time"]
+__all__ = ["Solution", "solve", "marquardt_step", "covariance", "correlation_time"]
 
 
 @dataclass
@@ -39,12 +39,26 @@ class Solution:
 
 
 def _finite(r, J) -> bool:
-    return bool(np.all(np.isfinite(r)) and np.all(np.isfinite(J)))
+    finite_J = J.finite() if hasattr(J, "finite") else np.all(np.isfinite(J))
+    return bool(np.all(np.isfinite(r)) and finite_J)
+
+
+def marquardt_step(r: np.ndarray, J: np.ndarray, lam: float) -> np.ndarray:
+    """The damped Gauss–Newton step (k,): ``(JᵀJ + λ diag(JᵀJ)) δ = −Jᵀr`` (dense)."""
+    g = J.T @ r
+    H = J.T @ J
+    d = np.maximum(np.diag(H), 1e-12 * max(np.max(np.diag(H)), 1e-300))
+    return np.linalg.solve(H + lam * np.diag(d), -g)
 
 
 def solve(fun, theta0, lower=None, upper=None, max_iter: int = 50, tol: float = 1e-10,
-          lam0: float = 1e-3) -> Solution:
-    """Minimise ½‖r(θ)‖² from ``theta0`` (k,) inside [lower, upper] (each (k,) or None)."""
+          lam0: float = 1e-3, step=marquardt_step) -> Solution:
+    """Minimise ½‖r(θ)‖² from ``theta0`` (k,) inside [lower, upper] (each (k,) or None).
+
+    ``step(r, J, lam) -> δ`` solves the damped normal equations at the current point (dense
+    Marquardt by default; a structured problem passes its own, e.g. the Schur complement
+    of the shared-parameter fit, whose ``J`` is then any object with a ``finite()``
+    method); it raises :class:`numpy.linalg.LinAlgError` where the system is singular."""
     theta = np.asarray(theta0, dtype=np.float64).copy()
     k = theta.size
     lo = np.full(k, -np.inf) if lower is None else np.asarray(lower, dtype=np.float64)
@@ -56,17 +70,14 @@ def solve(fun, theta0, lower=None, upper=None, max_iter: int = 50, tol: float = 
     cost = 0.5 * float(r @ r)
     lam = lam0
     for it in range(1, max_iter + 1):
-        g = J.T @ r
-        H = J.T @ J
-        d = np.maximum(np.diag(H), 1e-12 * max(np.max(np.diag(H)), 1e-300))
         improved = False
         for _ in range(12):
             try:
-                step = np.linalg.solve(H + lam * np.diag(d), -g)
+                delta = step(r, J, lam)
             except np.linalg.LinAlgError:
                 lam *= 10.0
                 continue
-            trial = np.clip(theta + step, lo, hi)
+            trial = np.clip(theta + delta, lo, hi)
             r_t, J_t = fun(trial)
             if _finite(r_t, J_t):
                 with np.errstate(over="ignore"):   # a trial far out: inf cost, rejected

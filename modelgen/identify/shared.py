@@ -7,9 +7,10 @@ least-squares problem over all usable applications
 
     min over (θ_shared, θ_1 … θ_n)  Σ_i ½ ‖r_i(θ_shared, θ_i)‖²
 
-is solved by Gauss–Newton with the block-arrow structure eliminated by the Schur
-complement: per application the local normal equations are factorised, the shared step
-solves the reduced system, the local steps follow. Start: the median of the
+is solved by the one Levenberg–Marquardt loop of :mod:`.gauss_newton`, its damped step
+taken with the block-arrow structure eliminated by the Schur complement: per application
+the local normal equations are factorised, the shared step solves the reduced system, the
+local steps follow. Start: the median of the
 per-application estimates. The covariance of the shared parameters is the sandwich of
 :mod:`.covariance` with the local unknowns profiled out (:func:`shared_covariance`). Every application reports the
 shared values (column ``shared`` in the diagnostics); applications that were not usable
@@ -47,31 +48,47 @@ def fit_shared(apps, law, fits, options, strategy, max_iter: int = 20) -> list:
     for i in ests:
         thetas[i][shared_idx] = shared
 
-    def total(th):
-        parts = {i: ests[i]._residual(th[i]) for i in ests}
-        return parts, sum(0.5 * float(r @ r) for r, _ in parts.values())
+    order = list(ests)
+    locals_ = {i: [c for c in range(thetas[i].size) if c not in shared_idx] for i in order}
 
-    parts, cost = total(thetas)
-    lam = 1e-3
-    for _ in range(max_iter):
-        step = _schur_step(parts, shared_idx, lam)
-        if step is None:
-            break
-        trial = {i: thetas[i] + step[i] for i in ests}
-        new_parts, new_cost = total(trial)
-        if np.isfinite(new_cost) and new_cost < cost:
-            done = (cost - new_cost) < 1e-10 * cost
-            thetas, parts, cost, lam = trial, new_parts, new_cost, max(lam / 3, 1e-12)
-            if done:
-                break
-        else:
-            lam *= 10
-            if lam > 1e8:
-                break
+    def unpack(x: np.ndarray) -> dict:
+        out, pos = {}, len(shared_idx)
+        for i in order:
+            theta = np.empty(thetas[i].size)
+            theta[shared_idx] = x[:len(shared_idx)]
+            theta[locals_[i]] = x[pos:pos + len(locals_[i])]
+            pos += len(locals_[i])
+            out[i] = theta
+        return out
+
+    def residual(x: np.ndarray):
+        parts = {i: ests[i]._residual(theta) for i, theta in unpack(x).items()}
+        return np.concatenate([r for r, _ in parts.values()]), _Blocks(parts)
+
+    def schur(r, blocks, lam) -> np.ndarray:
+        steps = _schur_step(blocks.parts, shared_idx, lam)
+        return np.concatenate([steps[order[0]][shared_idx]] + [steps[i][locals_[i]] for i in order])
+
+    x0 = np.concatenate([shared] + [thetas[i][locals_[i]] for i in order])
+    solution = gauss_newton.solve(residual, x0, max_iter=max_iter, step=schur)
+    thetas, parts = unpack(solution.theta), solution.J.parts
     return _records(fits, ests, thetas, parts, shared_idx, law)
 
 
-def _schur_step(parts, shared_idx, lam):
+class _Blocks:
+    """The joint problem's Jacobian kept as its blocks: application -> (r_i, J_i)."""
+
+    def __init__(self, parts: dict):
+        self.parts = parts
+
+    def finite(self) -> bool:
+        return all(np.all(np.isfinite(J)) for _, J in self.parts.values())
+
+
+def _schur_step(parts, shared_idx, lam) -> dict:
+    """Per application the damped step (shared and local entries) of the block-arrow normal
+    equations, the local blocks eliminated by the Schur complement; raises
+    :class:`numpy.linalg.LinAlgError` where a block or the reduced system is singular."""
     k = len(shared_idx)
     S = np.zeros((k, k))
     g = np.zeros(k)
@@ -83,18 +100,12 @@ def _schur_step(parts, shared_idx, lam):
         Hll = Hll + lam * np.diag(np.maximum(np.diag(Hll), 1e-12))
         Hsl = Js.T @ Jl
         gl, gs = Jl.T @ r, Js.T @ r
-        try:
-            inv_l = np.linalg.solve(Hll, np.column_stack([Hsl.T, gl]))
-        except np.linalg.LinAlgError:
-            return None
+        inv_l = np.linalg.solve(Hll, np.column_stack([Hsl.T, gl]))
         Hss = Js.T @ Js
         S += Hss + lam * np.diag(np.maximum(np.diag(Hss), 1e-12)) - Hsl @ inv_l[:, :k]
         g += gs - Hsl @ inv_l[:, k]
         local[i] = (inv_l, others)
-    try:
-        ds = np.linalg.solve(S, -g)
-    except np.linalg.LinAlgError:
-        return None
+    ds = np.linalg.solve(S, -g)
     steps = {}
     for i, (inv_l, others) in local.items():
         dl = -inv_l[:, -1] - inv_l[:, :k] @ ds
