@@ -48,31 +48,48 @@ def fit_shared(apps, law, fits, options, strategy, max_iter: int = 20) -> list:
     for i in ests:
         thetas[i][shared_idx] = shared
 
-    order = list(ests)
-    locals_ = {i: [c for c in range(thetas[i].size) if c not in shared_idx] for i in order}
+    thetas, parts = _JointProblem(ests, shared_idx, thetas).solve(shared, max_iter)
+    return _records(fits, ests, thetas, parts, shared_idx, law)
 
-    def unpack(x: np.ndarray) -> dict:
-        out, pos = {}, len(shared_idx)
-        for i in order:
-            theta = np.empty(thetas[i].size)
-            theta[shared_idx] = x[:len(shared_idx)]
-            theta[locals_[i]] = x[pos:pos + len(locals_[i])]
-            pos += len(locals_[i])
+
+class _JointProblem:
+    """The joint least-squares problem over the applications ``ests`` (application ->
+    fitted estimator): one vector ``x = (θ_shared, local unknowns of each application)``
+    for :func:`.gauss_newton.solve`, its residual kept in blocks and its damped step by the
+    Schur complement."""
+
+    def __init__(self, ests: dict, shared_idx: list, thetas: dict):
+        self.ests, self.shared_idx, self.sizes = ests, shared_idx, {i: thetas[i].size for i in ests}
+        self.order = list(ests)
+        self.locals = {i: [c for c in range(thetas[i].size) if c not in shared_idx] for i in self.order}
+        self.start = thetas
+
+    def unpack(self, x: np.ndarray) -> dict:
+        """Application -> its full unknown vector θ_i from the joint ``x``."""
+        k = len(self.shared_idx)
+        out, pos = {}, k
+        for i in self.order:
+            theta = np.empty(self.sizes[i])
+            theta[self.shared_idx] = x[:k]
+            theta[self.locals[i]] = x[pos:pos + len(self.locals[i])]
+            pos += len(self.locals[i])
             out[i] = theta
         return out
 
-    def residual(x: np.ndarray):
-        parts = {i: ests[i]._residual(theta) for i, theta in unpack(x).items()}
+    def residual(self, x: np.ndarray):
+        parts = {i: self.ests[i]._residual(theta) for i, theta in self.unpack(x).items()}
         return np.concatenate([r for r, _ in parts.values()]), _Blocks(parts)
 
-    def schur(r, blocks, lam) -> np.ndarray:
-        steps = _schur_step(blocks.parts, shared_idx, lam)
-        return np.concatenate([steps[order[0]][shared_idx]] + [steps[i][locals_[i]] for i in order])
+    def step(self, r, blocks, lam) -> np.ndarray:
+        steps = _schur_step(blocks.parts, self.shared_idx, lam)
+        return np.concatenate([steps[self.order[0]][self.shared_idx]] + [steps[i][self.locals[i]] for i in self.order])
 
-    x0 = np.concatenate([shared] + [thetas[i][locals_[i]] for i in order])
-    solution = gauss_newton.solve(residual, x0, max_iter=max_iter, step=schur)
-    thetas, parts = unpack(solution.theta), solution.J.parts
-    return _records(fits, ests, thetas, parts, shared_idx, law)
+    def solve(self, shared: np.ndarray, max_iter: int) -> tuple[dict, dict]:
+        """(application -> θ_i, application -> (r_i, J_i)) at the joint solution from the
+        per-application estimates with the shared entries set to ``shared``."""
+        x0 = np.concatenate([shared] + [self.start[i][self.locals[i]] for i in self.order])
+        solution = gauss_newton.solve(self.residual, x0, max_iter=max_iter, step=self.step)
+        return self.unpack(solution.theta), solution.J.parts
 
 
 class _Blocks:
