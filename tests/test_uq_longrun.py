@@ -183,3 +183,18 @@ def test_a_models_interval_does_not_depend_on_the_other_models(tmp_path_factory)
     a, b = (r.summary["results"]["hoffmann_coulomb"] for r in (alone, both))
     assert a["bootstrap"] == b["bootstrap"]
     assert a["sampling"] == b["sampling"]
+
+
+def test_blocked_kalman_filter_equals_the_reference_filter():
+    """The in-place, block-accumulated filter against the previous one-outer-product-per-step
+    filter on the full default grid with a wide design (only the order of the sums differs)."""
+    rng = np.random.default_rng(11)
+    n = 157                                   # not a multiple of the filter block
+    X = np.column_stack([np.ones(n), rng.standard_normal((n, 6))])
+    u = signal.lfilter([1.0], [1.0, -0.95], rng.standard_normal(n)) + X[:, 1] + rng.standard_normal(n)
+    grid = longrun.model_grid(n)
+    got, s2 = longrun.reml_loglik(u, X, *grid.T)
+    ref, s2_ref = longrun.reml_loglik_reference(u, X, *grid.T)
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(s2, s2_ref, rtol=1e-12, atol=0)
+    assert np.ptp(ref) > 1.0                  # the grid's models are told apart

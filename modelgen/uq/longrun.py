@@ -188,8 +188,75 @@ def two_scale_acf(tau_short, share_short, tau_long, share_long, n: int) -> np.nd
     return out
 
 
+#: time steps of the Kalman filter's whitened innovations collected before they are added to the
+#: cross-product matrices by one batched matrix product
+FILTER_BLOCK = 32
+
+
 def reml_loglik(u: np.ndarray, X: np.ndarray, tau_short, share_short, tau_long, share_long):
     """Restricted log-likelihood (up to a constant) of ``u = X b + a + l + w`` for a vector of models.
+
+    ``a``, ``l``: independent stationary AR(1) with memory ``tau_*`` (lag-1 coefficient
+    ``exp(-1/tau)``) and variance ``share_* s2``; ``w``: white noise of variance
+    ``(1 - share_short - share_long) s2``; ``b`` integrated out (REML), ``s2`` profiled. One
+    Kalman filter over all models and all columns of ``[u, X]`` at once. Returns
+    ``(loglik (G,), s2 (G,))``.
+
+    The filter's state updates run in place on preallocated (G, m) arrays, and the whitened
+    innovations of ``FILTER_BLOCK`` steps are added to the cross products ``C = V' V`` by one
+    batched matrix product instead of an outer product per step: the same arithmetic as
+    :func:`reml_loglik_reference` except the order of the sums in ``C`` (results agree to
+    about 1e-15 relative).
+    """
+    u = np.asarray(u, dtype=np.float64)
+    n = u.size
+    Y = np.column_stack([u, X])
+    m = Y.shape[1]
+    phi1, phi2 = np.exp(-1.0 / np.asarray(tau_short, float)), np.exp(-1.0 / np.asarray(tau_long, float))
+    s1, s2 = np.asarray(share_short, float), np.asarray(share_long, float)
+    r = np.maximum(1.0 - s1 - s2, 0.0)
+    q1, q2 = s1 * (1.0 - phi1 ** 2), s2 * (1.0 - phi2 ** 2)
+    G = phi1.size
+    P11, P22, P12 = s1.copy(), s2.copy(), np.zeros(G)
+    a1, a2 = np.zeros((G, m)), np.zeros((G, m))
+    v, tmp = np.empty((G, m)), np.empty((G, m))
+    p1, p2 = phi1[:, None], phi2[:, None]
+    block = max(1, min(FILTER_BLOCK, n))
+    V = np.empty((G, block, m))
+    C = np.zeros((G, m, m))
+    logdet = np.zeros(G)
+    j = 0
+    for t in range(n):
+        np.subtract(Y[t][None, :], a1, out=v)
+        v -= a2
+        F = P11 + P22 + 2.0 * P12 + r
+        logdet += np.log(F)
+        np.divide(v, np.sqrt(F)[:, None], out=V[:, j, :])
+        j += 1
+        if j == block or t == n - 1:
+            W = V[:, :j, :]
+            C += np.matmul(W.transpose(0, 2, 1), W)
+            j = 0
+        k1, k2 = (P11 + P12) / F, (P12 + P22) / F
+        np.multiply(k1[:, None], v, out=tmp)
+        a1 += tmp
+        a1 *= p1
+        np.multiply(k2[:, None], v, out=tmp)
+        a2 += tmp
+        a2 *= p2
+        u11, u22, u12 = P11 - k1 * k1 * F, P22 - k2 * k2 * F, P12 - k1 * k2 * F
+        P11, P22, P12 = phi1 ** 2 * u11 + q1, phi2 ** 2 * u22 + q2, phi1 * phi2 * u12
+    cyy, cyx, cxx = C[:, 0, 0], C[:, 0, 1:], C[:, 1:, 1:]
+    rss = cyy - np.einsum("gi,gi->g", cyx, np.linalg.solve(cxx, cyx[:, :, None])[:, :, 0])
+    k = m - 1
+    _, logdet_x = np.linalg.slogdet(cxx)
+    return -0.5 * (logdet + logdet_x + (n - k) * np.log(rss / (n - k))), rss / (n - k)
+
+
+def reml_loglik_reference(u: np.ndarray, X: np.ndarray, tau_short, share_short, tau_long, share_long):
+    """The previous :func:`reml_loglik`, kept as the reference it is tested against: the same filter
+    with one (G, m, m) outer product per step (about 1.5 s and 1.2 GB of temporaries on the default
+    study). Restricted log-likelihood (up to a constant) of ``u = X b + a + l + w`` for a vector of models.
 
     ``a``, ``l``: independent stationary AR(1) with memory ``tau_*`` (lag-1 coefficient
     ``exp(-1/tau)``) and variance ``share_* s2``; ``w``: white noise of variance
