@@ -198,3 +198,22 @@ def test_blocked_kalman_filter_equals_the_reference_filter():
     np.testing.assert_allclose(got, ref, rtol=1e-12, atol=0)
     np.testing.assert_allclose(s2, s2_ref, rtol=1e-12, atol=0)
     assert np.ptp(ref) > 1.0                  # the grid's models are told apart
+
+
+def test_models_differing_only_in_an_absent_components_memory_are_one_model():
+    """The deduplicated grid gives every model exactly what filtering it alone gives, and the
+    batched finite-n variance equals the direct one."""
+    rng = np.random.default_rng(5)
+    n = 90
+    X = np.column_stack([np.ones(n), rng.standard_normal((n, 2))])
+    u = signal.lfilter([1.0], [1.0, -0.8], rng.standard_normal(n))
+    grid = longrun.model_grid(n)
+    unique, inverse = longrun.distinct_models(*grid.T)
+    assert unique.shape[0] < 0.75 * grid.shape[0]
+    np.testing.assert_array_equal(unique[inverse][:, [1, 3]], grid[:, [1, 3]])
+    got, _ = longrun.reml_loglik(u, X, *grid.T)
+    pick = np.r_[np.flatnonzero(grid[:, 3] == 0.0)[:7], np.flatnonzero(grid[:, 1] == 0.0)[:7], 5, 700]
+    alone = [longrun.reml_loglik(u, X, *grid[i:i + 1].T)[0][0] for i in pick]
+    np.testing.assert_array_equal(got[pick], alone)
+    direct = longrun.mean_indicator_variance(longrun.two_scale_acf(*grid.T, n), 0.3)
+    np.testing.assert_array_equal(longrun._grid_variance(*grid.T, n, 0.3), direct)

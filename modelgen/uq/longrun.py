@@ -58,7 +58,7 @@ from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 
 import numpy as np
-from scipy import special, stats
+from scipy import signal, special, stats
 
 #: fewer usable applications than this: no model is fitted
 MIN_APPLICATIONS = 20
@@ -181,8 +181,10 @@ def two_scale_acf(tau_short, share_short, tau_long, share_long, n: int) -> np.nd
     k = np.arange(n)
     out = 0.0
     for tau, share in ((tau_short, share_short), (tau_long, share_long)):
-        phi = np.exp(-1.0 / np.asarray(tau, dtype=np.float64))[..., None]
-        out = out + np.asarray(share, dtype=np.float64)[..., None] * phi ** k
+        phi = np.exp(-1.0 / np.asarray(tau, dtype=np.float64))
+        distinct, which = np.unique(phi, return_inverse=True)    # a grid has few memories
+        power = (distinct[:, None] ** k)[which.reshape(phi.shape)]
+        out = out + np.asarray(share, dtype=np.float64)[..., None] * power
     out = np.broadcast_to(out, np.broadcast(out, k).shape).copy()
     out[..., 0] = 1.0
     return out
@@ -205,10 +207,29 @@ def reml_loglik(u: np.ndarray, X: np.ndarray, tau_short, share_short, tau_long, 
     The filter's state updates run in place on preallocated (G, m) arrays, and the whitened
     innovations of ``FILTER_BLOCK`` steps are added to the cross products ``C = V' V`` by one
     batched matrix product instead of an outer product per step: the same arithmetic as
-    :func:`reml_loglik_reference` except the order of the sums in ``C`` (results agree to
-    about 1e-15 relative).
+    :func:`reml_loglik_reference` except the order of the sums in ``C`` (on the default study
+    the log-likelihoods agree to 2e-13 relative, 1.3e-11 absolute). A component of zero share
+    is absent whatever its memory, so models that differ only in the memory of an absent
+    component (a quarter of the default grid) are filtered once (the same numbers).
     """
-    u = np.asarray(u, dtype=np.float64)
+    unique, inverse = distinct_models(tau_short, share_short, tau_long, share_long)
+    loglik, s2 = _reml_filter(np.asarray(u, dtype=np.float64), X, *unique.T)
+    return loglik[inverse], s2[inverse]
+
+
+def distinct_models(tau_short, share_short, tau_long, share_long) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct models (D, 4) among the given ones and the index (G,) of each in them: the
+    memory of a component of zero share is irrelevant (set to 1)."""
+    models = np.column_stack(np.broadcast_arrays(*(np.asarray(a, dtype=np.float64).ravel() for a in
+                                                   (tau_short, share_short, tau_long, share_long))))
+    models[models[:, 1] == 0.0, 0] = 1.0
+    models[models[:, 3] == 0.0, 2] = 1.0
+    unique, inverse = np.unique(models, axis=0, return_inverse=True)
+    return unique, inverse.ravel()
+
+
+def _reml_filter(u: np.ndarray, X: np.ndarray, tau_short, share_short, tau_long, share_long):
+    """:func:`reml_loglik` for the given models (no deduplication)."""
     n = u.size
     Y = np.column_stack([u, X])
     m = Y.shape[1]
@@ -327,11 +348,7 @@ def _simulate(tau_short, share_short, tau_long, share_long, n, draws, rng) -> np
         phi = math.exp(-1.0 / tau)
         e = rng.standard_normal((draws, n))
         e[:, 1:] *= math.sqrt(1.0 - phi * phi)
-        a = np.empty((draws, n))
-        a[:, 0] = e[:, 0]
-        for t in range(1, n):
-            a[:, t] = phi * a[:, t - 1] + e[:, t]
-        out += math.sqrt(share) * a
+        out += math.sqrt(share) * signal.lfilter([1.0], [1.0, -phi], e, axis=1)   # a_t = phi a_(t-1) + e_t
     return out
 
 
@@ -453,6 +470,21 @@ def _weighted_quantile(values: np.ndarray, weights: np.ndarray, q: float) -> flo
     return float(values[order][min(int(np.searchsorted(cw, q * cw[-1])), values.size - 1)])
 
 
+#: models per batch of the finite-n variance (bounds its (batch, n) temporaries)
+VARIANCE_BATCH = 256
+
+
+def _grid_variance(ts, ss, tl, sl, n: int, q: float) -> np.ndarray:
+    """``mean_indicator_variance(two_scale_acf(...), q)`` of every grid model (G,), computed once
+    per distinct model and in batches of ``VARIANCE_BATCH`` rows (the same numbers)."""
+    unique, inverse = distinct_models(ts, ss, tl, sl)
+    out = np.empty(unique.shape[0])
+    for start in range(0, unique.shape[0], VARIANCE_BATCH):
+        rows = unique[start:start + VARIANCE_BATCH].T
+        out[start:start + VARIANCE_BATCH] = mean_indicator_variance(two_scale_acf(*rows, n), q)
+    return out[inverse]
+
+
 def posterior(x: np.ndarray, D: np.ndarray | None, seed: int = 0) -> dict:
     """The posterior over the model grid of the finite margins ``x`` (n,) with design ``D``:
     ``grid`` (G, 4), ``weight`` (G,), ``variance`` (G,) of P(stable) under each model, ``q``
@@ -473,7 +505,7 @@ def posterior(x: np.ndarray, D: np.ndarray | None, seed: int = 0) -> dict:
     w = np.exp(lw - lw.max())
     w /= w.sum()
     q = min(max(p, 0.5 / n), 1.0 - 0.5 / n)
-    var_common = mean_indicator_variance(two_scale_acf(ts, ss, tl, sl, n), q)
+    var_common = _grid_variance(ts, ss, tl, sl, n, q)
     best = int(np.argmax(lw))
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x10A6]))
     sims = _simulate(ts[best], ss[best], tl[best], sl[best], n, MC_DRAWS, rng)
