@@ -58,7 +58,7 @@ from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 
 import numpy as np
-from scipy import signal, special, stats
+from scipy import special, stats
 
 #: fewer usable applications than this: no model is fitted
 MIN_APPLICATIONS = 20
@@ -348,7 +348,10 @@ def _simulate(tau_short, share_short, tau_long, share_long, n, draws, rng) -> np
         phi = math.exp(-1.0 / tau)
         e = rng.standard_normal((draws, n))
         e[:, 1:] *= math.sqrt(1.0 - phi * phi)
-        out += math.sqrt(share) * signal.lfilter([1.0], [1.0, -phi], e, axis=1)   # a_t = phi a_(t-1) + e_t
+        a = e.T.copy()                                  # (n, draws): each step one contiguous row
+        for t in range(1, n):
+            a[t] += phi * a[t - 1]                      # a_t = phi a_(t-1) + e_t
+        out += math.sqrt(share) * a.T
     return out
 
 
