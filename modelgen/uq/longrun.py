@@ -244,7 +244,8 @@ def _reml_filter(u: np.ndarray, X: np.ndarray, tau_short, share_short, tau_long,
     p1, p2 = phi1[:, None], phi2[:, None]
     block = max(1, min(FILTER_BLOCK, n))
     V = np.empty((G, block, m))
-    C = np.zeros((G, m, m))
+    C, product = np.zeros((G, m, m)), np.empty((G, m, m))
+    f11, f22, f12 = phi1 ** 2, phi2 ** 2, phi1 * phi2
     logdet = np.zeros(G)
     j = 0
     for t in range(n):
@@ -256,7 +257,7 @@ def _reml_filter(u: np.ndarray, X: np.ndarray, tau_short, share_short, tau_long,
         j += 1
         if j == block or t == n - 1:
             W = V[:, :j, :]
-            C += np.matmul(W.transpose(0, 2, 1), W)
+            C += np.matmul(W.transpose(0, 2, 1), W, out=product)
             j = 0
         k1, k2 = (P11 + P12) / F, (P12 + P22) / F
         np.multiply(k1[:, None], v, out=tmp)
@@ -266,7 +267,7 @@ def _reml_filter(u: np.ndarray, X: np.ndarray, tau_short, share_short, tau_long,
         a2 += tmp
         a2 *= p2
         u11, u22, u12 = P11 - k1 * k1 * F, P22 - k2 * k2 * F, P12 - k1 * k2 * F
-        P11, P22, P12 = phi1 ** 2 * u11 + q1, phi2 ** 2 * u22 + q2, phi1 * phi2 * u12
+        P11, P22, P12 = f11 * u11 + q1, f22 * u22 + q2, f12 * u12
     cyy, cyx, cxx = C[:, 0, 0], C[:, 0, 1:], C[:, 1:, 1:]
     rss = cyy - np.einsum("gi,gi->g", cyx, np.linalg.solve(cxx, cyx[:, :, None])[:, :, 0])
     k = m - 1
