@@ -192,7 +192,7 @@ def two_scale_acf(tau_short, share_short, tau_long, share_long, n: int) -> np.nd
 
 #: time steps of the Kalman filter's whitened innovations collected before they are added to the
 #: cross-product matrices by one batched matrix product
-FILTER_BLOCK = 32
+FILTER_BLOCK = 16
 
 
 def reml_loglik(u: np.ndarray, X: np.ndarray, tau_short, share_short, tau_long, share_long):
@@ -208,7 +208,7 @@ def reml_loglik(u: np.ndarray, X: np.ndarray, tau_short, share_short, tau_long, 
     innovations of ``FILTER_BLOCK`` steps are added to the cross products ``C = V' V`` by one
     batched matrix product instead of an outer product per step: the same arithmetic as
     :func:`reml_loglik_reference` except the order of the sums in ``C`` (on the default study
-    the log-likelihoods agree to 2e-13 relative, 1.3e-11 absolute). A component of zero share
+    the log-likelihoods agree to 2.2e-13 relative, 1.4e-11 absolute). A component of zero share
     is absent whatever its memory, so models that differ only in the memory of an absent
     component (a quarter of the default grid) are filtered once (the same numbers).
     """
