@@ -181,15 +181,104 @@ def two_scale_acf(tau_short, share_short, tau_long, share_long, n: int) -> np.nd
     k = np.arange(n)
     out = 0.0
     for tau, share in ((tau_short, share_short), (tau_long, share_long)):
-        phi = np.exp(-1.0 / np.asarray(tau, dtype=np.float64))[..., None]
-        out = out + np.asarray(share, dtype=np.float64)[..., None] * phi ** k
+        phi = np.exp(-1.0 / np.asarray(tau, dtype=np.float64))
+        distinct, which = np.unique(phi, return_inverse=True)    # a grid has few memories
+        power = (distinct[:, None] ** k)[which.reshape(phi.shape)]
+        out = out + np.asarray(share, dtype=np.float64)[..., None] * power
     out = np.broadcast_to(out, np.broadcast(out, k).shape).copy()
     out[..., 0] = 1.0
     return out
 
 
+#: time steps of the Kalman filter's whitened innovations collected before they are added to the
+#: cross-product matrices by one batched matrix product
+FILTER_BLOCK = 16
+
+
 def reml_loglik(u: np.ndarray, X: np.ndarray, tau_short, share_short, tau_long, share_long):
     """Restricted log-likelihood (up to a constant) of ``u = X b + a + l + w`` for a vector of models.
+
+    ``a``, ``l``: independent stationary AR(1) with memory ``tau_*`` (lag-1 coefficient
+    ``exp(-1/tau)``) and variance ``share_* s2``; ``w``: white noise of variance
+    ``(1 - share_short - share_long) s2``; ``b`` integrated out (REML), ``s2`` profiled. One
+    Kalman filter over all models and all columns of ``[u, X]`` at once. Returns
+    ``(loglik (G,), s2 (G,))``.
+
+    The filter's state updates run in place on preallocated (G, m) arrays, and the whitened
+    innovations of ``FILTER_BLOCK`` steps are added to the cross products ``C = V' V`` by one
+    batched matrix product instead of an outer product per step: the same arithmetic as
+    :func:`reml_loglik_reference` except the order of the sums in ``C`` (on the default study
+    the log-likelihoods agree to 2.2e-13 relative, 1.4e-11 absolute). A component of zero share
+    is absent whatever its memory, so models that differ only in the memory of an absent
+    component (a quarter of the default grid) are filtered once (the same numbers).
+    """
+    unique, inverse = distinct_models(tau_short, share_short, tau_long, share_long)
+    loglik, s2 = _reml_filter(np.asarray(u, dtype=np.float64), X, *unique.T)
+    return loglik[inverse], s2[inverse]
+
+
+def distinct_models(tau_short, share_short, tau_long, share_long) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct models (D, 4) among the given ones and the index (G,) of each in them: the
+    memory of a component of zero share is irrelevant (set to 1)."""
+    models = np.column_stack(np.broadcast_arrays(*(np.asarray(a, dtype=np.float64).ravel() for a in
+                                                   (tau_short, share_short, tau_long, share_long))))
+    models[models[:, 1] == 0.0, 0] = 1.0
+    models[models[:, 3] == 0.0, 2] = 1.0
+    unique, inverse = np.unique(models, axis=0, return_inverse=True)
+    return unique, inverse.ravel()
+
+
+def _reml_filter(u: np.ndarray, X: np.ndarray, tau_short, share_short, tau_long, share_long):
+    """:func:`reml_loglik` for the given models (no deduplication)."""
+    n = u.size
+    Y = np.column_stack([u, X])
+    m = Y.shape[1]
+    phi1, phi2 = np.exp(-1.0 / np.asarray(tau_short, float)), np.exp(-1.0 / np.asarray(tau_long, float))
+    s1, s2 = np.asarray(share_short, float), np.asarray(share_long, float)
+    r = np.maximum(1.0 - s1 - s2, 0.0)
+    q1, q2 = s1 * (1.0 - phi1 ** 2), s2 * (1.0 - phi2 ** 2)
+    G = phi1.size
+    P11, P22, P12 = s1.copy(), s2.copy(), np.zeros(G)
+    a1, a2 = np.zeros((G, m)), np.zeros((G, m))
+    v, tmp = np.empty((G, m)), np.empty((G, m))
+    p1, p2 = phi1[:, None], phi2[:, None]
+    block = max(1, min(FILTER_BLOCK, n))
+    V = np.empty((G, block, m))
+    C, product = np.zeros((G, m, m)), np.empty((G, m, m))
+    f11, f22, f12 = phi1 ** 2, phi2 ** 2, phi1 * phi2
+    logdet = np.zeros(G)
+    j = 0
+    for t in range(n):
+        np.subtract(Y[t][None, :], a1, out=v)
+        v -= a2
+        F = P11 + P22 + 2.0 * P12 + r
+        logdet += np.log(F)
+        np.divide(v, np.sqrt(F)[:, None], out=V[:, j, :])
+        j += 1
+        if j == block or t == n - 1:
+            W = V[:, :j, :]
+            C += np.matmul(W.transpose(0, 2, 1), W, out=product)
+            j = 0
+        k1, k2 = (P11 + P12) / F, (P12 + P22) / F
+        np.multiply(k1[:, None], v, out=tmp)
+        a1 += tmp
+        a1 *= p1
+        np.multiply(k2[:, None], v, out=tmp)
+        a2 += tmp
+        a2 *= p2
+        u11, u22, u12 = P11 - k1 * k1 * F, P22 - k2 * k2 * F, P12 - k1 * k2 * F
+        P11, P22, P12 = f11 * u11 + q1, f22 * u22 + q2, f12 * u12
+    cyy, cyx, cxx = C[:, 0, 0], C[:, 0, 1:], C[:, 1:, 1:]
+    rss = cyy - np.einsum("gi,gi->g", cyx, np.linalg.solve(cxx, cyx[:, :, None])[:, :, 0])
+    k = m - 1
+    _, logdet_x = np.linalg.slogdet(cxx)
+    return -0.5 * (logdet + logdet_x + (n - k) * np.log(rss / (n - k))), rss / (n - k)
+
+
+def reml_loglik_reference(u: np.ndarray, X: np.ndarray, tau_short, share_short, tau_long, share_long):
+    """The previous :func:`reml_loglik`, kept as the reference it is tested against: the same filter
+    with one (G, m, m) outer product per step (about 1.5 s and 1.2 GB of temporaries on the default
+    study). Restricted log-likelihood (up to a constant) of ``u = X b + a + l + w`` for a vector of models.
 
     ``a``, ``l``: independent stationary AR(1) with memory ``tau_*`` (lag-1 coefficient
     ``exp(-1/tau)``) and variance ``share_* s2``; ``w``: white noise of variance
@@ -260,11 +349,10 @@ def _simulate(tau_short, share_short, tau_long, share_long, n, draws, rng) -> np
         phi = math.exp(-1.0 / tau)
         e = rng.standard_normal((draws, n))
         e[:, 1:] *= math.sqrt(1.0 - phi * phi)
-        a = np.empty((draws, n))
-        a[:, 0] = e[:, 0]
+        a = e.T.copy()                                  # (n, draws): each step one contiguous row
         for t in range(1, n):
-            a[:, t] = phi * a[:, t - 1] + e[:, t]
-        out += math.sqrt(share) * a
+            a[t] += phi * a[t - 1]                      # a_t = phi a_(t-1) + e_t
+        out += math.sqrt(share) * a.T
     return out
 
 
@@ -386,6 +474,21 @@ def _weighted_quantile(values: np.ndarray, weights: np.ndarray, q: float) -> flo
     return float(values[order][min(int(np.searchsorted(cw, q * cw[-1])), values.size - 1)])
 
 
+#: models per batch of the finite-n variance (bounds its (batch, n) temporaries)
+VARIANCE_BATCH = 256
+
+
+def _grid_variance(ts, ss, tl, sl, n: int, q: float) -> np.ndarray:
+    """``mean_indicator_variance(two_scale_acf(...), q)`` of every grid model (G,), computed once
+    per distinct model and in batches of ``VARIANCE_BATCH`` rows (the same numbers)."""
+    unique, inverse = distinct_models(ts, ss, tl, sl)
+    out = np.empty(unique.shape[0])
+    for start in range(0, unique.shape[0], VARIANCE_BATCH):
+        rows = unique[start:start + VARIANCE_BATCH].T
+        out[start:start + VARIANCE_BATCH] = mean_indicator_variance(two_scale_acf(*rows, n), q)
+    return out[inverse]
+
+
 def posterior(x: np.ndarray, D: np.ndarray | None, seed: int = 0) -> dict:
     """The posterior over the model grid of the finite margins ``x`` (n,) with design ``D``:
     ``grid`` (G, 4), ``weight`` (G,), ``variance`` (G,) of P(stable) under each model, ``q``
@@ -406,7 +509,7 @@ def posterior(x: np.ndarray, D: np.ndarray | None, seed: int = 0) -> dict:
     w = np.exp(lw - lw.max())
     w /= w.sum()
     q = min(max(p, 0.5 / n), 1.0 - 0.5 / n)
-    var_common = mean_indicator_variance(two_scale_acf(ts, ss, tl, sl, n), q)
+    var_common = _grid_variance(ts, ss, tl, sl, n, q)
     best = int(np.argmax(lw))
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x10A6]))
     sims = _simulate(ts[best], ss[best], tl[best], sl[best], n, MC_DRAWS, rng)
