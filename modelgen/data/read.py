@@ -321,9 +321,9 @@ def _ids(values, row0: int, path: Path, col: str) -> np.ndarray:
             k = int(np.argmax(values.to_numpy() > np.iinfo(np.int64).max))
             raise DataFileError(f"application id {values[k].as_py()} at row {row0 + k + 1} is too large "
                                 f"(ids are integers below 2**63)", source=str(path))
-        ids = values.to_numpy(zero_copy_only=False).astype(np.int64)
+        ids = _to_numpy(values).astype(np.int64)
     else:
-        ids = _float_ids(values.to_numpy(zero_copy_only=False).astype(np.float64), row0, path)
+        ids = _float_ids(_to_numpy(values).astype(np.float64), row0, path)
     low = ids < 1
     if low.any():
         k = int(np.flatnonzero(low)[0])
@@ -360,8 +360,27 @@ def _is_temporal(typ) -> bool:
     return pa.types.is_timestamp(typ) or pa.types.is_duration(typ)
 
 
+#: fixed-width Arrow number types read straight from their data buffer (pyarrow's own
+#: ``to_numpy`` imports pandas, 0.2-0.3 s of a warm study's data stage)
+_PLAIN = {"double": np.float64, "float": np.float32, "int64": np.int64, "int32": np.int32, "int16": np.int16,
+          "int8": np.int8, "uint64": np.uint64, "uint32": np.uint32, "uint16": np.uint16, "uint8": np.uint8}
+
+
+def _to_numpy(values) -> np.ndarray:
+    """A pyarrow array as NumPy: a view of the data buffer for a fixed-width number type
+    without nulls, else pyarrow's ``to_numpy`` (nulls become NaN or objects, as there)."""
+    dtype = _PLAIN.get(str(values.type))
+    if dtype is not None and not values.null_count:
+        buf = values.buffers()[1]
+        if buf is not None or len(values) == 0:
+            if len(values) == 0:
+                return np.empty(0, dtype=dtype)
+            return np.frombuffer(buf, dtype=dtype, count=len(values), offset=values.offset * np.dtype(dtype).itemsize)
+    return values.to_numpy(zero_copy_only=False)
+
+
 def _numeric(batch_column) -> np.ndarray:
-    return batch_column.to_numpy(zero_copy_only=False).astype(np.float64, copy=False)
+    return _to_numpy(batch_column).astype(np.float64, copy=False)
 
 
 class _Seconds:
