@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import io
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from ..uq.cdf import ecdf, finite
 
@@ -20,7 +20,16 @@ _MODEL_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd")
 _DPI = 110
 
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+
 def _figure(width: float = 6.4, height: float = 4.2) -> Figure:
+    # matplotlib is imported by the first figure drawn: the study's process hands its figures to
+    # the figure workers (:mod:`.pool`) and never needs it then (0.2-0.3 s of imports)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(width, height), dpi=_DPI, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
