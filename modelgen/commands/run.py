@@ -91,6 +91,7 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     from ..runtime.atomic import StagedFolder, write_text
     from ..data import parse_column_mapping
     from ..report.equations import model_equations
+    from ..identify.fit import warm_worker
     from ..report.pool import FigurePool
     from ..report.write import summary_json, write_outputs
     from .. import registry
@@ -130,9 +131,15 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
             choose_strategy(prepared_law(name), FitOptions(strategy=fit_strategy))
     stages = Stages(quiet=quiet)
     inputs = [("--data", d) for d in given_data] + [("--models", given) for given in loaded.values()]
-    with StagedFolder(out_dir, "run", inputs=inputs) as staging, FigurePool() as figure_pool:
+    # the fit workers start now (imports) while this
+    # process prepares the models and reads the data; the figure workers once the fits are done
+    # (the statistics that follow run in this process)
+    with StagedFolder(out_dir, "run", inputs=inputs) as staging, FigurePool(start=False) as figure_pool:
+        stages.after("identification", figure_pool.start)
         with make_executor(workers=workers, scheduler=address, timeout=scheduler_timeout) as executor:
+            executor.warm(warm_worker)
             result = run_study(data, column_map, options, executor, stages)
+        figure_pool.start()
         with stages.stage("report"):
             result.summary["provenance"]["timings"] = stages.timings
             write_outputs(result, staging.path, lambda: {n: model_equations(registry.model(n)) for n in result.models},

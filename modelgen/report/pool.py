@@ -79,12 +79,24 @@ class FigurePool:
     ``workers``: number of processes (default: the usable CPUs, at most 2 — the report has
     about a dozen figures of 0.1–0.5 s each). With one usable CPU, or ``workers=0``, no
     process is started and :meth:`submit` draws in this process.
+
+    ``start=False``: the processes start at :meth:`start` (or the first :meth:`submit`), e.g.
+    once the work they would compete with for the CPUs is done.
     """
 
-    def __init__(self, workers: int | None = None):
+    def __init__(self, workers: int | None = None, start: bool = True):
         n = min(2, usable_cpus()) if workers is None else int(workers)
         self.workers = n if n > 1 or workers is not None else 0
         self._pool = None
+        self._started = False
+        if start:
+            self.start()
+
+    def start(self) -> None:
+        """Start the worker processes (once; they import matplotlib and draw a warm-up figure)."""
+        if self._started:
+            return
+        self._started = True
         if self.workers > 0:
             try:
                 self._pool = concurrent.futures.ProcessPoolExecutor(
@@ -96,6 +108,7 @@ class FigurePool:
     def submit(self, drawings: list[_Drawing]) -> _Pending:
         """Start drawing ``drawings``; ``.result()`` gives their PNG bytes in order."""
         drawings = list(drawings)
+        self.start()
         if self._pool is None:
             return _Pending(drawings, None)
         try:

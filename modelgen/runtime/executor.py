@@ -64,6 +64,15 @@ class Executor:
                 progress(1)
         return out
 
+    def warm(self, fn: Callable[[], Any]) -> None:
+        """Let every worker run ``fn()`` (imports, caches) before the first :meth:`map`, while
+        this process does other work; its result and errors are ignored. Nothing to do here."""
+
+    def submit(self, fn: Callable[[], Any]) -> concurrent.futures.Future | None:
+        """Start ``fn()`` in a worker now and return its future, or None where this executor
+        has no worker of its own to spare (in-process, Dask): the caller then does it itself."""
+        return None
+
     def describe(self) -> dict:
         """Kind and worker count, for provenance."""
         return {"kind": self.kind, "workers": self.workers}
@@ -87,6 +96,21 @@ class ProcessExecutor(Executor):
         self.workers = int(workers)
         self._pool = concurrent.futures.ProcessPoolExecutor(
             max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"))
+
+    def warm(self, fn):
+        """Start the worker processes now, each running ``fn()`` once (one task per worker: a
+        worker busy with one does not take the next, so each starts and takes one)."""
+        try:
+            for _ in range(self.workers):
+                self._pool.submit(fn)
+        except (concurrent.futures.process.BrokenProcessPool, RuntimeError, OSError):
+            pass  # map then reports the broken pool per task
+
+    def submit(self, fn):
+        try:
+            return self._pool.submit(fn)
+        except (concurrent.futures.process.BrokenProcessPool, RuntimeError, OSError):
+            return None
 
     def map(self, fn, items, progress=None, on_error=None):
         items = list(items)

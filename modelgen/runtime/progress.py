@@ -41,6 +41,12 @@ class Stages:
         self.timings: dict[str, float] = {}
         self.cpu: dict[str, float] = {}
         self._start = time.perf_counter()
+        self._after: dict[str, list] = {}
+
+    def after(self, name: str, fn) -> None:
+        """Call ``fn()`` once, when the stage ``name`` next ends without an error (e.g. start
+        work that would compete with that stage for the CPUs)."""
+        self._after.setdefault(name, []).append(fn)
 
     @property
     def tty(self) -> bool:
@@ -81,6 +87,8 @@ class Stages:
             self.timings[name] = self.timings.get(name, 0.0) + dt
             self.cpu[name] = self.cpu.get(name, 0.0) + time.process_time() - c0
         self.log(f"{name}: done in {dt:.2f} s", self.announce)
+        for fn in self._after.pop(name, ()):
+            fn()
 
     def _progress(self, name: str, total: int, unit: str, state: dict) -> None:
         now = time.perf_counter()
