@@ -91,6 +91,7 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     from ..runtime.atomic import StagedFolder, write_text
     from ..data import parse_column_mapping
     from ..report.equations import model_equations
+    from ..data.synth import prefetch_default_procedure
     from ..identify.fit import warm_worker
     from ..report.pool import FigurePool
     from ..report.write import summary_json, write_outputs
@@ -131,12 +132,14 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
             choose_strategy(prepared_law(name), FitOptions(strategy=fit_strategy))
     stages = Stages(quiet=quiet)
     inputs = [("--data", d) for d in given_data] + [("--models", given) for given in loaded.values()]
-    # the fit workers start now (imports) while this
+    # the fit workers start now (imports; the built-in procedure if the cache lacks it) while this
     # process prepares the models and reads the data; the figure workers once the fits are done
     # (the statistics that follow run in this process)
     with StagedFolder(out_dir, "run", inputs=inputs) as staging, FigurePool(start=False) as figure_pool:
         stages.after("identification", figure_pool.start)
         with make_executor(workers=workers, scheduler=address, timeout=scheduler_timeout) as executor:
+            if data is None:   # the built-in procedure, when not cached: made in a worker meanwhile
+                prefetch_default_procedure(executor.submit)
             executor.warm(warm_worker)
             result = run_study(data, column_map, options, executor, stages)
         figure_pool.start()

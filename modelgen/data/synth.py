@@ -25,6 +25,8 @@ everything else identical.
 
 from __future__ import annotations
 
+import contextlib
+
 import json
 import math
 from dataclasses import dataclass
@@ -824,8 +826,38 @@ def default_procedure() -> Path:
     the procedure, schedule and law files it reads, and the arguments, so an edited
     generator or procedure never serves a stale file. :func:`synthesize` writes through
     temporary files and moves them into place (the ground truth first), so a concurrent
-    or interrupted run never sees a half-written file.
+    or interrupted run never sees a half-written file. Where :func:`prefetch_default_procedure`
+    started generating it in a worker process, that is waited for instead.
     """
+    final = _default_path()
+    if not _ready(final):
+        while _PENDING:
+            with contextlib.suppress(Exception):  # a failed worker: generated here instead
+                _PENDING.pop().result()
+    if not _ready(final):
+        synthesize(final, **DEFAULT_ARGS)
+    return final
+
+
+#: futures of :func:`default_procedure` running in worker processes (:func:`prefetch_default_procedure`)
+_PENDING: list = []
+
+
+def prefetch_default_procedure(submit) -> None:
+    """Start generating the default procedure through ``submit(fn) -> future | None`` (a
+    worker process, e.g. :meth:`~modelgen.runtime.executor.Executor.submit`) when the cache
+    does not hold it, so it is made while this process derives and compiles the models."""
+    if not _ready(_default_path()):
+        future = submit(default_procedure)
+        if future is not None:
+            _PENDING.append(future)
+
+
+def _ready(final: Path) -> bool:
+    return final.is_file() and truth_path(final).is_file()
+
+
+def _default_path() -> Path:
     from .. import paths, staleness
 
     spec = load_procedure(DEFAULT_ARGS["procedure"])
@@ -837,7 +869,4 @@ def default_procedure() -> Path:
     digest = staleness.inputs_hash([(p.name, p) for p in sources], extra=arguments.encode())
     folder = paths.cache_dir() / "data"
     folder.mkdir(parents=True, exist_ok=True)
-    final = folder / f"synthetic-{digest[:16]}.parquet"
-    if not (final.is_file() and truth_path(final).is_file()):
-        synthesize(final, **DEFAULT_ARGS)
-    return final
+    return folder / f"synthetic-{digest[:16]}.parquet"
