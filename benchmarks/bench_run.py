@@ -16,6 +16,7 @@ CPU time much less so.
 ``--baseline-python PY``: the same runs with another installation of modelgen (e.g. a
 virtual environment holding the previous implementation), interleaved with the current one
 so both see the same load; the ratios baseline / current are printed per row.
+``--workers N``: every run with ``--workers N`` (local worker processes).
 ``--scale K``: also one warm run on a procedure of K x 461 applications (peak memory).
 ``--fit``: also ``modelgen fit`` (the Ostermeyer law on the 461 applications, warm cache),
 ``--repeat`` times per implementation (target 5 s).
@@ -45,10 +46,16 @@ MEMORY_TARGET_MB = {"default": 500.0, "scaled": 1000.0}
 FIT_TARGET = 5.0
 
 
+#: ``--workers`` of every ``modelgen run`` (None: in-process, the command's default)
+WORKERS: list = [None]
+
+
 def run_once(python: str, cache: Path, out: Path, data: Path | None = None) -> dict:
     """One ``modelgen run`` in a child process: wall, CPU (with its workers), peak RSS, summary."""
     env = dict(os.environ, MODELGEN_CACHE_DIR=str(cache), MPLBACKEND="Agg")
     cmd = [python, "-m", "modelgen", "run", "--out", str(out), "--quiet"]
+    if WORKERS[0]:
+        cmd += ["--workers", str(WORKERS[0])]
     if data is not None:
         cmd += ["--data", str(data)]
     t0 = time.perf_counter()
@@ -161,9 +168,12 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=3, help="runs of each kind (medians; default 3)")
     parser.add_argument("--cold", type=int, default=None, help="cold runs (default: --repeat)")
     parser.add_argument("--baseline-python", default=None, help="python of an installation of the previous version")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="`modelgen run --workers N` (default: in-process, the command's default)")
     parser.add_argument("--scale", type=int, default=0, help="also a warm run on K x 461 applications (memory)")
     parser.add_argument("--fit", action="store_true", help="also time `modelgen fit` on the default procedure")
     args = parser.parse_args()
+    WORKERS[0] = args.workers
     print(f"start: {_load()}", flush=True)
     n_cold = args.repeat if args.cold is None else args.cold
     impls = {"current": sys.executable}
