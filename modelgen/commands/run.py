@@ -132,12 +132,16 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
             choose_strategy(prepared_law(name), FitOptions(strategy=fit_strategy))
     stages = Stages(quiet=quiet)
     inputs = [("--data", d) for d in given_data] + [("--models", given) for given in loaded.values()]
-    # the fit workers start now (imports; the built-in procedure if the cache lacks it) while this
-    # process prepares the models and reads the data; the figure workers once the fits are done
-    # (the statistics that follow run in this process)
+    # local fit workers start now (imports; the built-in procedure if the cache lacks it) while this
+    # process prepares the models and reads the data, the figure workers once the fits are done (the
+    # statistics that follow run in this process); with the fits in this process or on a cluster,
+    # the figure workers start at once and use the other core meanwhile
     with StagedFolder(out_dir, "run", inputs=inputs) as staging, FigurePool(start=False) as figure_pool:
-        stages.after("identification", figure_pool.start)
         with make_executor(workers=workers, scheduler=address, timeout=scheduler_timeout) as executor:
+            if executor.kind == "processes":
+                stages.after("identification", figure_pool.start)
+            else:
+                figure_pool.start()
             if data is None:   # the built-in procedure, when not cached: made in a worker meanwhile
                 prefetch_default_procedure(executor.submit)
             executor.warm(warm_worker)
