@@ -130,6 +130,104 @@ def _population_posteriors(x, C, enter, pooled, labels, log):
     return pop, replicas, post, own, [full(r)[1] for r in replicas]
 
 
+def _pooling_space(records: list, names: tuple, library):
+    """The space the population is fitted in and its arrays: (space, x (n, d), C (n, d, d),
+    enter (n,) bool, labels, log mask or None).  Coefficient space when a ``library`` is
+    given and every usable fit carries its coefficient likelihood, parameter space else."""
+    coefficients = _coefficient_arrays(records) if library is not None else None
+    if coefficients is not None:
+        x, C, enter = coefficients
+        return "coefficients", x, C, enter, [f"c{k}" for k in range(x.shape[1])], np.zeros(x.shape[1], dtype=bool)
+    x, C, enter = _parameter_arrays(records, names)
+    return "parameters", x, C, enter, list(names), None
+
+
+def _too_few_complete(records: list, enter: np.ndarray) -> str | None:
+    """Why the population is not determined (too few applications determine every
+    parameter), or None when enough do."""
+    n_ok = sum(r.status == "ok" for r in records)
+    if n_ok >= max(MIN_COMPLETE, MIN_COMPLETE_SHARE * int(enter.sum())):
+        return None
+    return (f"population not determined: only {n_ok} of {int(enter.sum())} applications determine "
+            f"every parameter (need >= {MIN_COMPLETE} and >= {MIN_COMPLETE_SHARE:.0%}); the law does "
+            "not describe most applications, nothing is borrowed")
+
+
+def _pooled_components(x: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """The components (d,) bool that at least two applications determine (finite value,
+    positive finite variance)."""
+    var = np.einsum("kii->ki", C)
+    with np.errstate(invalid="ignore"):
+        return np.sum(np.isfinite(x) & np.isfinite(var) & (var > 0), axis=0) >= 2
+
+
+def _stacked_replicates(rep: list):
+    """Per-replicate posteriors [(mean (n, d), cov (n, d, d))] stacked per application:
+    (mean (n, B, d), cov (n, B, d, d)), or (None, None) without replicates."""
+    if not rep:
+        return None, None
+    return np.stack([m for m, _ in rep], axis=1), np.stack([c for _, c in rep], axis=1)
+
+
+def _in_parameters(space: str, library, mean: np.ndarray, cov: np.ndarray):
+    """Posterior points (n, p) and covariances (n, p, p) in tribometer units from those in
+    the pooling ``space``."""
+    if space != "coefficients":
+        return mean, cov
+    to_params = coefficient_map(library)
+    with np.errstate(all="ignore"):
+        point = np.where(np.isfinite(mean), mean, 0.0)
+        return to_params(point), _mapped_covariance(to_params, point, cov)
+
+
+def _borrow(rec, names: tuple, theta: np.ndarray) -> None:
+    """Give a non-identifiable application its posterior point ``theta`` (p,) as parameters,
+    recording what it borrowed from the population and that it has no model-error band."""
+    missing = tuple(k for k in names if not np.isfinite(rec.params.get(k, np.nan)))
+    rec.borrowed = missing or ("none",)
+    rec.params = {k: float(v) for k, v in zip(names, theta)}
+    rec.grid_params = None
+    rec.reason = (f"{rec.reason}; " if rec.reason else "") + (
+        f"{', '.join(missing) or 'the fit'} from the procedure's population (partial pooling), "
+        "no model-error band")
+
+
+def _attach_posteriors(records: list, names: tuple, eligible: np.ndarray, space: str, own, params, replicates) -> int:
+    """Set ``posterior`` on every ``eligible`` application whose posterior is finite and let
+    the non-identifiable ones borrow; ``own`` = (mean, cov) in ``space``, ``params`` = (theta,
+    theta_cov) in tribometer units, ``replicates`` = (mean, cov) per replicate or (None, None).
+    Returns the number of applications that borrowed."""
+    (full, full_cov), (theta, theta_cov), (rep_mean, rep_cov) = own, params, replicates
+    n_borrowing = 0
+    for i, rec in enumerate(records):
+        if not eligible[i] or not np.all(np.isfinite(theta[i])) or not np.all(np.isfinite(theta_cov[i])):
+            continue
+        rec.posterior = {"space": space, "mean": full[i], "cov": full_cov[i], "params": theta[i],
+                         "params_cov": theta_cov[i]}
+        if rep_mean is not None and np.all(np.isfinite(rep_mean[i])) and np.all(np.isfinite(rep_cov[i])):
+            rec.posterior["replicates"] = {"mean": rep_mean[i], "cov": rep_cov[i]}
+        if rec.status == "non-identifiable":
+            _borrow(rec, names, theta[i])
+            n_borrowing += 1
+    return n_borrowing
+
+
+def _population_centre(records: list, names: tuple, theta: np.ndarray) -> dict | None:
+    """The population's median per parameter (geometric where every posterior point is
+    positive) and the spread of the log points, over the applications with a posterior;
+    None when none has one."""
+    usable = np.array([r.posterior is not None for r in records])
+    if not usable.any():
+        return None
+    with np.errstate(divide="ignore", invalid="ignore"):
+        logs = np.log(theta[usable])
+    positive = np.all(theta[usable] > 0, axis=0)
+    centre = np.where(positive, np.exp(np.nanmedian(np.where(positive, logs, 0.0), axis=0)),
+                      np.nanmedian(theta[usable], axis=0))
+    return {"median": {k: float(v) for k, v in zip(names, centre)},
+            "sd_log": {k: float(np.nanstd(logs[:, m])) for m, k in enumerate(names) if positive[m]}}
+
+
 def pool_records(records: list, names: tuple, library=None) -> dict:
     """Fit the population of one model's applications and attach every posterior.
 
@@ -146,58 +244,22 @@ def pool_records(records: list, names: tuple, library=None) -> dict:
     names = tuple(names)
     n_nonid = sum(r.status == "non-identifiable" for r in records)
     base = {"n_non_identifiable": int(n_nonid), "method": METHOD}
-    coefficients = _coefficient_arrays(records) if library is not None else None
-    if coefficients is not None:
-        space, (x, C, enter) = "coefficients", coefficients
-        labels = [f"c{k}" for k in range(x.shape[1])]
-        log = np.zeros(x.shape[1], dtype=bool)
-    else:
-        space, (x, C, enter) = "parameters", _parameter_arrays(records, names)
-        labels, log = list(names), None
+    space, x, C, enter, labels, log = _pooling_space(records, names, library)
     if not enter.any():
         return {"available": False, "reason": "no application's fit gives a parameter covariance", **base}
-    n_ok = sum(r.status == "ok" for r in records)
-    if n_ok < max(MIN_COMPLETE, MIN_COMPLETE_SHARE * int(enter.sum())):
-        return {"available": False, **base,
-                "reason": f"population not determined: only {n_ok} of {int(enter.sum())} applications determine "
-                          f"every parameter (need >= {MIN_COMPLETE} and >= {MIN_COMPLETE_SHARE:.0%}); the law does "
-                          "not describe most applications, nothing is borrowed"}
-    var = np.einsum("kii->ki", C)
-    with np.errstate(invalid="ignore"):
-        pooled = np.sum(np.isfinite(x) & np.isfinite(var) & (var > 0), axis=0) >= 2
+    reason = _too_few_complete(records, enter)
+    if reason is not None:
+        return {"available": False, **base, "reason": reason}
+    pooled = _pooled_components(x, C)
     if not pooled.any():
         return {"available": False, "reason": "fewer than two applications determine any parameter", **base}
     try:
-        pop, replicas, post, (full, full_cov), rep = _population_posteriors(x, C, enter, pooled, labels, log)
+        pop, replicas, post, own, rep = _population_posteriors(x, C, enter, pooled, labels, log)
     except (ValueError, np.linalg.LinAlgError) as exc:
         return {"available": False, "reason": f"population not estimable: {exc}", **base}
-    rep_mean = np.stack([m for m, _ in rep], axis=1) if rep else None          # (n, B, d)
-    rep_cov = np.stack([c for _, c in rep], axis=1) if rep else None           # (n, B, d, d)
-    if space == "coefficients":
-        to_params = coefficient_map(library)
-        with np.errstate(all="ignore"):
-            theta = to_params(np.where(np.isfinite(full), full, 0.0))
-            theta_cov = _mapped_covariance(to_params, np.where(np.isfinite(full), full, 0.0), full_cov)
-    else:
-        theta, theta_cov = full, full_cov
-    n_borrowing = 0
-    for i, rec in enumerate(records):
-        if not (enter[i] and post.usable[i]) or not np.all(np.isfinite(theta[i])) \
-                or not np.all(np.isfinite(theta_cov[i])):
-            continue
-        rec.posterior = {"space": space, "mean": full[i], "cov": full_cov[i], "params": theta[i],
-                         "params_cov": theta_cov[i]}
-        if rep_mean is not None and np.all(np.isfinite(rep_mean[i])) and np.all(np.isfinite(rep_cov[i])):
-            rec.posterior["replicates"] = {"mean": rep_mean[i], "cov": rep_cov[i]}
-        if rec.status == "non-identifiable":
-            missing = tuple(k for k in names if not np.isfinite(rec.params.get(k, np.nan)))
-            rec.borrowed = missing or ("none",)
-            rec.params = {k: float(v) for k, v in zip(names, theta[i])}
-            rec.grid_params = None
-            rec.reason = (f"{rec.reason}; " if rec.reason else "") + (
-                f"{', '.join(missing) or 'the fit'} from the procedure's population (partial pooling), "
-                "no model-error band")
-            n_borrowing += 1
+    theta, theta_cov = _in_parameters(space, library, *own)
+    n_borrowing = _attach_posteriors(records, names, enter & post.usable, space, own, (theta, theta_cov),
+                                     _stacked_replicates(rep))
     entry = {
         "available": True, **base, "space": space,
         "n_applications": int(pop.n_applications), "n_complete": int(pop.n_complete),
@@ -207,16 +269,9 @@ def pool_records(records: list, names: tuple, library=None) -> dict:
         "log_likelihood": float(pop.log_likelihood),
         "accuracy_floor": ACCURACY_FLOOR, "n_population_replicates": len(replicas),
     }
-    usable = np.array([r.posterior is not None for r in records])
-    if usable.any():
-        with np.errstate(divide="ignore", invalid="ignore"):
-            logs = np.log(theta[usable])
-        positive = np.all(theta[usable] > 0, axis=0)
-        centre = np.where(positive, np.exp(np.nanmedian(np.where(positive, logs, 0.0), axis=0)),
-                          np.nanmedian(theta[usable], axis=0))
-        entry["population"] = {"median": {k: float(v) for k, v in zip(names, centre)},
-                               "sd_log": {k: float(np.nanstd(logs[:, m])) for m, k in enumerate(names)
-                                          if positive[m]}}
+    population = _population_centre(records, names, theta)
+    if population is not None:
+        entry["population"] = population
     return entry
 
 
