@@ -252,20 +252,22 @@ class RateScan:
     correlation_time: float
 
 
-def scan_application(app, setup: DiscoverySetup, options=None, settings=None, signals: Signals | None = None,
-                     regression=None, keep_scans: bool = True):
-    """Own selection of every rate of one application -> (:class:`Discovery`, {state:
-    :class:`RateScan`}); the scans of every support feed :class:`~.pooling.PooledSelection`."""
-    options = FitOptions.coerce(options if options is not None else {"alpha_mu": DISCOVERY_ALPHA_MU})
-    settings = DiscoveryOptions.coerce(settings)
-    prepared = setup.prepared
+def _not_scannable(app, prepared) -> Discovery | None:
+    """The failed :class:`Discovery` of an application that cannot be scanned (it failed in
+    reading, or the law has a state that is not measured / no state), else None."""
     if getattr(app, "status", "ok") != "ok":
-        return Discovery(int(app.id), "failed", getattr(app, "reason", "") or "failed in reading"), {}
+        return Discovery(int(app.id), "failed", getattr(app, "reason", "") or "failed in reading")
     missing = [s for s in prepared.states if s not in prepared.measured_states]
     if not prepared.states or missing:
         return Discovery(int(app.id), "failed", "discovery needs every state measured"
-                         + (f" ({', '.join(missing)} is not)" if missing else " (the law has no states)")), {}
-    signals = signals or Signals(app)
+                         + (f" ({', '.join(missing)} is not)" if missing else " (the law has no states)"))
+    return None
+
+
+def _regression_signals(setup: DiscoverySetup, signals: Signals, options: FitOptions):
+    """The smoothed states and input features by name, the TVR derivatives of the states
+    and the rows where every column the regression uses is observed: (values, derivs, rows)."""
+    prepared = setup.prepared
     coefficient_column = prepared.coefficient_column
     values, derivs = {}, {}
     for state in prepared.states:
@@ -276,18 +278,67 @@ def scan_application(app, setup: DiscoverySetup, options=None, settings=None, si
     inputs = {s.name: signals.quadratic(prepared.column(s.name), options.tau_inputs) for s in symbolic.inputs}
     values.update(_feature_values(setup, inputs, signals.n))
     columns = {prepared.column(s) for s in prepared.states} | {prepared.column(s.name) for s in symbolic.inputs}
-    rows = signals.observed(columns)
-    lib = setup.library
-    result = Discovery(int(app.id), "ok", n_candidates=lib.rates[0].size, expected=setup.expected)
-    if np.count_nonzero(rows) < max(20, 4 * settings.n_blocks):
-        result.status, result.reason = "failed", f"only {int(np.count_nonzero(rows))} usable samples (need >= 20)"
-        return result, {}
+    return values, derivs, signals.observed(columns)
+
+
+def _feature_variation(setup: DiscoverySetup, values: dict, rows: np.ndarray) -> float:
+    """The smallest relative variation (std / rms) of the input features over ``rows`` (NaN
+    without features): how well the application excites the library."""
     variation = []
     for name in setup.names:
         f = values[name][rows]
         rms = float(np.sqrt(np.mean(f * f)))
         variation.append(float(np.std(f)) / rms if rms > 0 else 0.0)
-    result.variation = min(variation) if variation else float("nan")
+    return min(variation) if variation else float("nan")
+
+
+def _select(reg, Theta: np.ndarray, y: np.ndarray, setup: DiscoverySetup, settings: DiscoveryOptions,
+            keep_scans: bool):
+    """Fit the regression ``reg`` of one rate and return the scan of its supports (the
+    subset regression's own scan, else a separate scan when ``keep_scans``, else None)."""
+    if isinstance(reg, SubsetRegression):
+        reg.fit(Theta, y, complexity=setup.complexity)
+        return reg.scan_
+    reg.fit(Theta, y)
+    return scan_supports(Theta, y, settings.max_terms, settings.n_blocks) if keep_scans else None
+
+
+def _record_own_selection(result: Discovery, state: str, names: list, reg) -> None:
+    """Write the fitted regression's terms, coefficients and condition number of ``state``
+    into ``result``'s own selection."""
+    result.own_terms[state] = [t for t, on in zip(names, reg.support_) if on]
+    result.own_coefficients[state] = {t: float(c) for t, c, on in zip(names, reg.coef_, reg.support_) if on}
+    result.condition_number[state] = float(reg.condition_number_)
+
+
+def _adopt_own_selection(result: Discovery, states) -> None:
+    """Make the application's own selection its result (``source == "application"``) and
+    compare it with the law's terms when they are known."""
+    result.terms = {s: list(t) for s, t in result.own_terms.items()}
+    result.coefficients = {s: dict(c) for s, c in result.own_coefficients.items()}
+    result.source = {s: "application" for s in states}
+    if result.expected is not None:
+        result.own_matches_law = all(set(result.own_terms[s]) == set(result.expected[s]) for s in states)
+        result.matches_law = result.own_matches_law
+
+
+def scan_application(app, setup: DiscoverySetup, options=None, settings=None, signals: Signals | None = None,
+                     regression=None, keep_scans: bool = True):
+    """Own selection of every rate of one application -> (:class:`Discovery`, {state:
+    :class:`RateScan`}); the scans of every support feed :class:`~.pooling.PooledSelection`."""
+    options = FitOptions.coerce(options if options is not None else {"alpha_mu": DISCOVERY_ALPHA_MU})
+    settings = DiscoveryOptions.coerce(settings)
+    prepared = setup.prepared
+    failed = _not_scannable(app, prepared)
+    if failed is not None:
+        return failed, {}
+    values, derivs, rows = _regression_signals(setup, signals or Signals(app), options)
+    lib = setup.library
+    result = Discovery(int(app.id), "ok", n_candidates=lib.rates[0].size, expected=setup.expected)
+    if np.count_nonzero(rows) < max(20, 4 * settings.n_blocks):
+        result.status, result.reason = "failed", f"only {int(np.count_nonzero(rows))} usable samples (need >= 20)"
+        return result, {}
+    result.variation = _feature_variation(setup, values, rows)
     result.excited = bool(result.variation >= settings.min_variation)
     reg = regression or SubsetRegression(settings.max_terms, settings.n_blocks, settings.tolerance)
     data = {}
@@ -297,25 +348,11 @@ def scan_application(app, setup: DiscoverySetup, options=None, settings=None, si
         if not np.all(np.isfinite(Theta)) or not np.all(np.isfinite(y)):
             result.status, result.reason = "failed", f"non-finite library or derivative of {state}"
             return result, {}
-        if isinstance(reg, SubsetRegression):
-            reg.fit(Theta, y, complexity=setup.complexity)
-            scan = reg.scan_
-        else:
-            reg.fit(Theta, y)
-            scan = scan_supports(Theta, y, settings.max_terms, settings.n_blocks) if keep_scans else None
-        names = lib.term_names(j)
-        found = [t for t, on in zip(names, reg.support_) if on]
-        result.own_terms[state] = found
-        result.own_coefficients[state] = {t: float(c) for t, c, on in zip(names, reg.coef_, reg.support_) if on}
-        result.condition_number[state] = float(reg.condition_number_)
+        scan = _select(reg, Theta, y, setup, settings, keep_scans)
+        _record_own_selection(result, state, lib.term_names(j), reg)
         tau = correlation_time(y - Theta @ np.asarray(reg.coef_))
         data[state] = RateScan(scan if keep_scans else _compact(scan), tau)
-    result.terms = {s: list(t) for s, t in result.own_terms.items()}
-    result.coefficients = {s: dict(c) for s, c in result.own_coefficients.items()}
-    result.source = {s: "application" for s in prepared.states}
-    if result.expected is not None:
-        result.own_matches_law = all(set(result.own_terms[s]) == set(result.expected[s]) for s in prepared.states)
-        result.matches_law = result.own_matches_law
+    _adopt_own_selection(result, prepared.states)
     return result, data
 
 
