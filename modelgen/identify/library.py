@@ -200,6 +200,61 @@ def _positive_inputs(expr, inputs):
     return expr.xreplace(pos).xreplace(back)
 
 
+def _rate_polynomial(law, state, rate, gens, inputs):
+    """The rate of ``state`` as a sympy ``Poly`` in the states and inputs (inputs taken
+    positive); raises :class:`~modelgen.errors.UserError` if it keeps an absolute value of a
+    state or is not polynomial."""
+    import sympy
+
+    from modelgen.errors import UserError
+
+    expr = sympy.expand(_positive_inputs(sympy.sympify(rate), inputs))
+    if expr.has(sympy.Abs):
+        raise UserError(f"friction law {law.name!r}: rate of {state} keeps an absolute value of a state")
+    try:
+        return sympy.Poly(expr, *gens)
+    except sympy.PolynomialError as exc:
+        raise UserError(f"friction law {law.name!r}: rate of {state} is not polynomial "
+                        f"in states and inputs ({exc})") from None
+
+
+def _rate_terms(j: int, state, poly, equations: list) -> RateTerms:
+    """The :class:`RateTerms` of rate ``j`` from its polynomial; appends ``c_j_k = coefficient``
+    for every term to ``equations``."""
+    import sympy
+
+    exps, coefs = [], []
+    for k, (monom, coef) in enumerate(sorted(poly.terms())):
+        exps.append(tuple(int(m) for m in monom))
+        coefs.append(sympy.simplify(coef))
+        equations.append(sympy.Eq(sympy.Symbol(f"c_{j}_{k}"), coef))
+    return RateTerms(state.name, tuple(exps), tuple(str(c) for c in coefs))
+
+
+def _unique_solution(law, equations: list, params: tuple) -> dict:
+    """The parameters as functions of the coefficients: the one solution of the coefficient
+    equations (of a square subset of them when there are more equations than parameters);
+    raises :class:`~modelgen.errors.UserError` when there is none or more than one."""
+    import sympy
+
+    from modelgen.errors import UserError
+
+    def determines(solutions) -> bool:
+        return len(solutions) == 1 and set(solutions[0]) == set(params)
+
+    solutions = sympy.solve(equations, params, dict=True) if len(equations) == len(params) else []
+    if not solutions and len(equations) > len(params):
+        for subset in itertools.combinations(equations, len(params)):
+            solutions = sympy.solve(list(subset), params, dict=True)
+            if determines(solutions):
+                break
+            solutions = []
+    if not determines(solutions):
+        raise UserError(f"friction law {law.name!r}: the regression coefficients do not determine "
+                        f"the parameters {', '.join(p.name for p in params)} uniquely")
+    return {p.name: str(sympy.simplify(solutions[0][p])) for p in params}
+
+
 def known_structure(law) -> Library:
     """Known-structure library of a friction law (``FrictionLaw`` of the symbolic core).
 
@@ -207,8 +262,6 @@ def known_structure(law) -> Library:
     Raises :class:`modelgen.errors.UserError` if a rate is not a polynomial in states and
     inputs, or if the coefficients do not determine the parameters uniquely.
     """
-    import sympy
-
     from modelgen.errors import UserError
 
     states = tuple(law.states)
@@ -217,37 +270,10 @@ def known_structure(law) -> Library:
     if not states:
         raise UserError(f"friction law {law.name!r} has no states: nothing to regress")
     gens = states + inputs
-    rates = []
     equations = []
-    coef_symbols = []
-    for j, (state, rate) in enumerate(zip(states, list(law.rates))):
-        expr = sympy.expand(_positive_inputs(sympy.sympify(rate), inputs))
-        if expr.has(sympy.Abs):
-            raise UserError(f"friction law {law.name!r}: rate of {state} keeps an absolute value of a state")
-        try:
-            poly = sympy.Poly(expr, *gens)
-        except sympy.PolynomialError as exc:
-            raise UserError(f"friction law {law.name!r}: rate of {state} is not polynomial "
-                            f"in states and inputs ({exc})") from None
-        exps, coefs = [], []
-        for k, (monom, coef) in enumerate(sorted(poly.terms())):
-            exps.append(tuple(int(m) for m in monom))
-            coefs.append(sympy.simplify(coef))
-            c = sympy.Symbol(f"c_{j}_{k}")
-            coef_symbols.append(c)
-            equations.append(sympy.Eq(c, coef))
-        rates.append(RateTerms(state.name, tuple(exps), tuple(str(c) for c in coefs)))
-    solutions = sympy.solve(equations, params, dict=True) if len(equations) == len(params) else []
-    if not solutions and len(equations) > len(params):
-        for subset in itertools.combinations(equations, len(params)):
-            solutions = sympy.solve(list(subset), params, dict=True)
-            if len(solutions) == 1 and set(solutions[0]) == set(params):
-                break
-            solutions = []
-    if len(solutions) != 1 or set(solutions[0]) != set(params):
-        raise UserError(f"friction law {law.name!r}: the regression coefficients do not determine "
-                        f"the parameters {', '.join(p.name for p in params)} uniquely")
-    mapping = {p.name: str(sympy.simplify(solutions[0][p])) for p in params}
+    rates = [_rate_terms(j, state, _rate_polynomial(law, state, rate, gens, inputs), equations)
+             for j, (state, rate) in enumerate(zip(states, list(law.rates)))]
+    mapping = _unique_solution(law, equations, params)
     return Library(
         name=f"known:{law.name}",
         variables=tuple(s.name for s in gens),
