@@ -40,51 +40,81 @@ def _median(values) -> float:
     return float(np.median(v)) if v.size else float("nan")
 
 
+def _fitted_and_rejected(records, usable: np.ndarray) -> tuple[int, int, dict]:
+    """Over the applications the law was fitted to (not those the reader or a worker
+    failed): (number fitted, number usable, {status: count} of the rejected ones)."""
+    fitted = [i for i, r in enumerate(records) if r.strategy or r.status != "failed"]
+    n_usable = int(np.count_nonzero(usable[fitted])) if fitted else 0
+    rejected: dict[str, int] = {}
+    for i in fitted:
+        if not usable[i]:
+            rejected[records[i].status] = rejected.get(records[i].status, 0) + 1
+    return len(fitted), n_usable, rejected
+
+
+def _residual_medians(records) -> tuple[list, dict]:
+    """The records with residual statistics and, per statistic ("r2", "structured",
+    "runs") and output, the median over them."""
+    with_stats = [r for r in records if any(k.startswith(PREFIX) for k in r.adequacy)]
+    outputs = list(dict.fromkeys(k[len(PREFIX) + len("r2_"):] for r in with_stats for k in r.adequacy
+                                 if k.startswith(PREFIX + "r2_")))
+    medians = {stat: {o: _median(r.adequacy.get(f"{PREFIX}{stat}_{o}") for r in with_stats) for o in outputs}
+               for stat in ("r2", "structured", "runs")}
+    return with_stats, medians
+
+
+def _rejection_reasons(n_fitted: int, n_usable: int, share: float, rejected: dict) -> list[str]:
+    """The reason "most applications are rejected" when too few fitted applications are
+    usable (or none was fitted), else none."""
+    if n_fitted and share >= MIN_USABLE_SHARE:
+        return []
+    kinds = ", ".join(f"{n} {status}" for status, n in sorted(rejected.items(), key=lambda kv: -kv[1]))
+    return [f"most applications are rejected ({n_fitted - n_usable} of {n_fitted}: {kinds or 'none fitted'})"]
+
+
+def _residual_reasons(medians: dict) -> list[str]:
+    """The reasons from the residual medians of a law with states or inputs: structured
+    residuals of an output the law explains only partly, and outputs it explains little."""
+    reasons = []
+    for o, value in medians["structured"].items():
+        r2 = medians["r2"].get(o, float("nan"))
+        if value > MAX_STRUCTURED and MIN_R2 <= r2 < STRUCTURED_R2:
+            reasons.append(f"its residuals of {o} are structured (median {100 * value:.0f} % of the residual is "
+                           f"systematic, not sensor noise; sign runs {medians['runs'][o]:.2f} of the noise's; "
+                           f"the law explains {100 * r2:.0f} % of the variation)")
+    for o, value in medians["r2"].items():
+        if value < MIN_R2:
+            reasons.append(f"it explains only {100 * value:.0f} % of the variation of {o} (median)")
+    return reasons
+
+
+def _sentence(label: str, reasons: list, determined: bool, n_usable: int, n_fitted: int) -> str:
+    """The report's sentence of a law that is not adequate (empty when it is)."""
+    if not reasons:
+        return ""
+    sentence = f"The {label} law does not describe these data: " + "; ".join(reasons) + "."
+    if not determined:
+        sentence += (f" Its P(stable) is not determined: {n_usable} of {n_fitted} applications are usable, "
+                     "a minority cannot stand for the procedure.")
+    return sentence
+
+
 def verdict(records, usable: np.ndarray, label: str, dynamic: bool) -> dict:
     """The adequacy entry of one model (summary.json ``results.MODEL.adequacy``).
 
     records: the model's :class:`~.tasks.AppRecord` list; usable: bool (n,) the applications
     that enter P(stable); dynamic: the law has states or inputs (its residuals are tested).
     """
-    # the applications the law was fitted to (not those the reader or a worker failed)
-    fitted = [i for i, r in enumerate(records) if r.strategy or r.status != "failed"]
-    n_fitted = len(fitted)
-    n_usable = int(np.count_nonzero(usable[fitted])) if fitted else 0
-    rejected: dict[str, int] = {}
-    for i in fitted:
-        if not usable[i]:
-            rejected[records[i].status] = rejected.get(records[i].status, 0) + 1
+    n_fitted, n_usable, rejected = _fitted_and_rejected(records, usable)
     share = n_usable / n_fitted if n_fitted else float("nan")
-    with_stats = [r for r in records if any(k.startswith(PREFIX) for k in r.adequacy)]
-    outputs = list(dict.fromkeys(k[len(PREFIX) + len("r2_"):] for r in with_stats for k in r.adequacy
-                                 if k.startswith(PREFIX + "r2_")))
-    medians = {stat: {o: _median(r.adequacy.get(f"{PREFIX}{stat}_{o}") for r in with_stats) for o in outputs}
-               for stat in ("r2", "structured", "runs")}
-    reasons = []
-    if not n_fitted or share < MIN_USABLE_SHARE:
-        kinds = ", ".join(f"{n} {status}" for status, n in sorted(rejected.items(), key=lambda kv: -kv[1]))
-        reasons.append(f"most applications are rejected ({n_fitted - n_usable} of {n_fitted}: "
-                       f"{kinds or 'none fitted'})")
+    with_stats, medians = _residual_medians(records)
+    reasons = _rejection_reasons(n_fitted, n_usable, share, rejected)
     if dynamic:
-        for o, value in medians["structured"].items():
-            r2 = medians["r2"].get(o, float("nan"))
-            if value > MAX_STRUCTURED and MIN_R2 <= r2 < STRUCTURED_R2:
-                reasons.append(f"its residuals of {o} are structured (median {100 * value:.0f} % of the residual is "
-                               f"systematic, not sensor noise; sign runs {medians['runs'][o]:.2f} of the noise's; "
-                               f"the law explains {100 * r2:.0f} % of the variation)")
-        for o, value in medians["r2"].items():
-            if value < MIN_R2:
-                reasons.append(f"it explains only {100 * value:.0f} % of the variation of {o} (median)")
+        reasons += _residual_reasons(medians)
     adequate = not reasons
     determined = bool(n_fitted) and share >= MIN_USABLE_SHARE
-    if adequate:
-        sentence = ""
-    else:
-        sentence = f"The {label} law does not describe these data: " + "; ".join(reasons) + "."
-        if not determined:
-            sentence += (f" Its P(stable) is not determined: {n_usable} of {n_fitted} applications are usable, "
-                         "a minority cannot stand for the procedure.")
-    return {"verdict": "adequate" if adequate else "not adequate", "reasons": reasons, "sentence": sentence,
+    return {"verdict": "adequate" if adequate else "not adequate", "reasons": reasons,
+            "sentence": _sentence(label, reasons, determined, n_usable, n_fitted),
             "p_stable_determined": determined, "n_fitted": n_fitted, "n_usable": n_usable,
             "usable_share": share, "rejected": rejected, "n_with_statistics": len(with_stats),
             "median": medians, "residuals_tested": bool(dynamic),
