@@ -270,32 +270,58 @@ class FEStability:
         P = self.full.parameter_array(full)
         op = self.model.system.operating_point(P)
         self.log(f"{self.model.name}: {n} sets ({self.options.solver} solver)")
+        lam, exact, exact_tol = self._eigenvalues(P, full, op, applications)
+        if self.reduced is not None:
+            self.report["reduced"]["check"] = self._check(P, max_real_of(lam), op, exact)
+        tolerance = exact_tol if exact_tol is not None else [self._reduced_tolerance()] * n
+        values = np.array([decisive_max_real(lam_i, tol_i) for lam_i, tol_i in zip(lam, tolerance)])
+        verdicts = [verdict(lam_i, tol_i) for lam_i, tol_i in zip(lam, tolerance)]
+        verdicts = self._without_failed(values, verdicts, applications)
+        nominal = np.zeros(n, dtype=bool) if nominal is None else np.asarray(nominal, dtype=bool)
+        self._report_modes(lam, tolerance, applications, nominal, verdicts, exact_tol is not None)
+        self.report["sets"] = int(n)
+        self.report["seconds"] = {"evaluation": time.perf_counter() - started}
+        sensitivity = self.sensitivity(full, values, nominal, op)
+        if sensitivity:
+            self.report["sensitivity"] = sensitivity
+        if self.options.map_points and self.reduced is not None:
+            self._stability_map(P, op, self._reduced_tolerance())
+        return values
+
+    def _eigenvalues(self, P: np.ndarray, full: dict, op, applications: np.ndarray):
+        """Eigenvalues of every set -> (lam [(m_i,)], the full solves' eigenvalues or None,
+        their tolerances or None): full solves with the full solver, the reduced model's
+        eigenvalues otherwise (built when a set is valid and the solver or the map needs it),
+        NaN when neither exists."""
+        n = applications.size
         exact, exact_tol = self._full_solves(P, applications) if self.options.solver == "full" else (None, None)
         if op.valid.any() and (exact is None or self.options.map_points):
             self._build_reduced(P, op)
         if exact is not None:
-            lam = exact
-        elif self.reduced is not None:
-            at = time.perf_counter()
-            with self.stage(f"{self.model.name}: reduced eigenvalues (d = {self.reduced.d})", total=n,
-                            unit="set") as advance:
-                lam = self.reduced.eigenvalues(full, self.region, progress=advance)
-            seconds = time.perf_counter() - at
-            self.report["reduced"]["seconds"]["sets"] = seconds
-            self.report["reduced"]["seconds_per_set"] = seconds / n
-        else:
-            lam = [np.array([np.nan + 1j * np.nan])] * n
-        values = max_real_of(lam)
-        if self.reduced is not None:
-            self.report["reduced"]["check"] = self._check(P, values, op, exact)
-        tolerance = exact_tol if exact_tol is not None else [self._reduced_tolerance()] * n
-        values = np.array([decisive_max_real(lam_i, tol_i) for lam_i, tol_i in zip(lam, tolerance)])
-        verdicts = [verdict(lam_i, tol_i) for lam_i, tol_i in zip(lam, tolerance)]
-        if self.failed:
-            failed = np.isin(applications.astype(np.int64), list(self.failed))
-            values[failed] = np.nan
-            verdicts = ["invalid" if bad else v for v, bad in zip(verdicts, failed)]
-        nominal = np.zeros(n, dtype=bool) if nominal is None else np.asarray(nominal, dtype=bool)
+            return exact, exact, exact_tol
+        if self.reduced is None:
+            return [np.array([np.nan + 1j * np.nan])] * n, exact, exact_tol
+        at = time.perf_counter()
+        with self.stage(f"{self.model.name}: reduced eigenvalues (d = {self.reduced.d})", total=n,
+                        unit="set") as advance:
+            lam = self.reduced.eigenvalues(full, self.region, progress=advance)
+        seconds = time.perf_counter() - at
+        self.report["reduced"]["seconds"]["sets"] = seconds
+        self.report["reduced"]["seconds_per_set"] = seconds / n
+        return lam, exact, exact_tol
+
+    def _without_failed(self, values: np.ndarray, verdicts: list, applications: np.ndarray) -> list:
+        """Max Re NaN (in place) and verdict "invalid" of the sets of failed applications."""
+        if not self.failed:
+            return verdicts
+        failed = np.isin(applications.astype(np.int64), list(self.failed))
+        values[failed] = np.nan
+        return ["invalid" if bad else v for v, bad in zip(verdicts, failed)]
+
+    def _report_modes(self, lam: list, tolerance: list, applications: np.ndarray, nominal: np.ndarray,
+                      verdicts: list, per_eigenvalue: bool) -> None:
+        """Report the unstable and marginal modes of the nominal sets, the verdict counts and
+        the marginal rule (``per_eigenvalue``: the tolerances are the full solves' own)."""
         picked = np.flatnonzero(nominal)
         self.report["unstable_modes"] = unstable_modes([lam[i] for i in picked], applications[nominal],
                                                        [tolerance[i] for i in picked])
@@ -306,19 +332,11 @@ class FEStability:
                                                 "divergence and flutter", "invalid")}
         self.report["marginal"] = {
             "tolerance": ("per eigenvalue: 10 κ(λ) η of the full solve (condition number times backward error)"
-                          if exact_tol is not None else
+                          if per_eigenvalue else
                           f"{tolerance[0]:.3g} 1/s: the larger of the reduced model's measured max-Re error at the "
                           "held-back sets and the full solves' own eigenvalue accuracy there"),
             "rule": "|Re λ| <= tolerance: marginal (sign unknown), counted apart and never unstable; it enters max Re "
                     "as -tolerance"}
-        self.report["sets"] = int(n)
-        self.report["seconds"] = {"evaluation": time.perf_counter() - started}
-        sensitivity = self.sensitivity(full, values, nominal, op)
-        if sensitivity:
-            self.report["sensitivity"] = sensitivity
-        if self.options.map_points and self.reduced is not None:
-            self._stability_map(P, op, self._reduced_tolerance())
-        return values
 
     def _full_solves(self, P: np.ndarray, applications: np.ndarray) -> list[np.ndarray]:
         started = time.perf_counter()
@@ -421,10 +439,27 @@ class FEStability:
         if not k:
             return {"points": [], "note": "no held-back full solves (checks = 0): the reduced model's error is "
                                           "not measured"}
-        mu0 = op.mu
         valid = np.flatnonzero(op.valid)
         finite = valid[np.isfinite(values[valid])]
         names = list(self.full.parameter_names)
+        chosen = self._held_back(P, values, op.mu, finite, names, k)
+        points = {name: P[row, chosen] for row, name in enumerate(names)}
+        oracle = _Solved(self.full, self.executor) if exact is None else \
+            _Known([exact[j] for j in chosen], [self._check_tolerances[j] for j in chosen])
+        self.log(f"{self.model.name}: reduced model checked at {len(chosen)} held-back sets")
+        started = time.perf_counter()
+        results = compare(self.reduced, oracle, points, self.region)
+        seconds = time.perf_counter() - started
+        return {**self._check_summary(P, op.mu, names, chosen, results, np.abs(values[finite]), oracle),
+                "seconds": seconds,
+                "selection": "held-back study sets (no snapshot): those nearest the stability boundary and the one "
+                             "farthest from every snapshot"}
+
+    def _held_back(self, P: np.ndarray, values: np.ndarray, mu0: np.ndarray, finite: np.ndarray, names: list,
+                   k: int) -> list[int]:
+        """Up to ``k`` distinct study sets that are no snapshot: those nearest the stability
+        boundary (smallest |max Re| among the ``finite`` ones) and the one farthest from every
+        snapshot."""
         snapshots = self.reduced.basis.points
         snapshot_P = self.full.parameter_array({key: [p[key] for p in snapshots] for key in snapshots[0]})
         snapshot_mu = self.model.system.operating_point(snapshot_P).mu
@@ -437,13 +472,13 @@ class FEStability:
             if all(not np.allclose(P[:, j], P[:, i]) for i in chosen) and \
                     not np.any(np.all(np.isclose(snapshot_P, P[:, j:j + 1]), axis=0)):
                 chosen.append(int(j))
-        points = {name: P[row, chosen] for row, name in enumerate(names)}
-        oracle = _Solved(self.full, self.executor) if exact is None else \
-            _Known([exact[j] for j in chosen], [self._check_tolerances[j] for j in chosen])
-        self.log(f"{self.model.name}: reduced model checked at {len(chosen)} held-back sets")
-        started = time.perf_counter()
-        results = compare(self.reduced, oracle, points, self.region)
-        seconds = time.perf_counter() - started
+        return chosen
+
+    def _check_summary(self, P: np.ndarray, mu0: np.ndarray, names: list, chosen: list, results: list,
+                       distance: np.ndarray, oracle) -> dict:
+        """The check's entries from the comparisons ``results`` at the ``chosen`` sets;
+        ``distance`` = |max Re| of the finite study sets (those nearer the boundary than the
+        worst max-Re error are counted)."""
         diff = [abs(c["max_real_full"] - c["max_real_reduced"]) for c in results
                 if np.isfinite(c["max_real_full"]) and np.isfinite(c["max_real_reduced"])]
         worst_re = float(max(diff)) if diff else float("nan")
@@ -455,11 +490,8 @@ class FEStability:
             "max_real_error_max": worst_re,
             "verdicts_agree": all(c["stable_full"] == c["stable_reduced"] for c in results),
             "missing": int(sum(c["missing"] for c in results)), "extra": int(sum(c["extra"] for c in results)),
-            "near_boundary": int(np.sum(np.abs(values[finite]) < worst_re)) if diff else 0,
+            "near_boundary": int(np.sum(distance < worst_re)) if diff else 0,
             "tolerance_full": float(max(oracle.tolerances, default=0.0)),
-            "seconds": seconds,
-            "selection": "held-back study sets (no snapshot): those nearest the stability boundary and the one "
-                         "farthest from every snapshot",
         }
 
     # ------------------------------------------------------------------ sensitivity
