@@ -368,6 +368,20 @@ class Integrator:
     def _chunk_linear(self, apps, y, u, mask, want_states, homogeneous=False):
         """Exact steps of a linear law over one chunk; y: n arrays (C, B), updated in place.
         Returns n arrays (K, C, B) of the states after each step (or None)."""
+        terms, F = self._step_maps(apps, u, mask)
+        n, K = len(y), mask.shape[1]
+        buf = [np.empty((K,) + y[0].shape) for _ in range(n)] if want_states else None
+        for k in range(K):
+            y[:] = _affine_step(y, terms, F, k, homogeneous)
+            if want_states:
+                for i in range(n):
+                    buf[i][k] = y[i]
+        return buf
+
+    def _step_maps(self, apps, u, mask):
+        """The exact step maps ``y -> E y + F`` of a linear law for every step of a chunk
+        (inputs held at their interval means, step ``dt`` where ``mask``, 0 after an
+        application's end): per state i the terms [(j, E_ij (K, B))] and F_i (K, B) or None."""
         # step-major (K, B) arrays: each step reads contiguous rows
         mid = [np.ascontiguousarray(_hold.interval_mean(a[:, :-1], a[:, 1:], INPUT_HOLD).T) for a in u]
         A, b = self.law.affine(mid, self._p(apps, shape_tail=0))
@@ -375,28 +389,10 @@ class Integrator:
         X = [[None if e is None else np.broadcast_to(e, h.shape) * h for e in row] for row in A]
         Y = [None if e is None else np.broadcast_to(e, h.shape) * h for e in b]
         E, F = expm_affine(X, Y)
-        n, K = len(y), h.shape[0]
+        n = len(E)
         terms = [[(j, np.broadcast_to(E[i][j], h.shape)) for j in range(n) if E[i][j] is not None]
                  for i in range(n)]
-        F = [None if e is None else np.broadcast_to(e, h.shape) for e in F]
-        buf = [np.empty((K,) + y[0].shape) for _ in range(n)] if want_states else None
-        for k in range(K):
-            new = []
-            for i in range(n):
-                acc = np.zeros_like(y[i]) if not terms[i] else terms[i][0][1][k] * y[terms[i][0][0]]
-                for j, e in terms[i][1:]:
-                    acc += e[k] * y[j]
-                if F[i] is not None:
-                    if homogeneous:
-                        acc[0] += F[i][k]
-                    else:
-                        acc += F[i][k]
-                new.append(acc)
-            y[:] = new
-            if want_states:
-                for i in range(n):
-                    buf[i][k] = y[i]
-        return buf
+        return terms, [None if e is None else np.broadcast_to(e, h.shape) for e in F]
 
     def _ere_steps(self, apps, y, u0, u1, h, substeps):
         """``substeps`` exponential Rosenbrock-Euler steps from sample inputs u0 to u1 (B,)."""
@@ -465,31 +461,35 @@ class Integrator:
         p = self._p(apps, shape_tail=0)
         free = [i for i in range(n) if i not in fixed]
         solved = self._steady_shared(u, p, fixed, guess)
+        if solved is None:
+            solved = self._steady_by_steps(u, p, fixed, guess, free)
         if solved is not None:
             return solved
+        names = ", ".join(self.law.states[i] for i in free)
+        raise UserError(f"law {self.law.name!r}: no steady state of {names} at the first input of the "
+                        f"procedure (neither Newton, relaxation nor continuation settles); give start values "
+                        f"in the procedure's [initial] table", source=self.law.source)
+
+    def _steady_by_steps(self, u, p, fixed: dict, guess, free: list):
+        """Steady states by exponential Rosenbrock-Euler steps of growing length from
+        ``guess`` (``fixed`` states held), or None when they do not settle in 200 steps or
+        leave the finite numbers."""
         y = [np.array([[float(g)]]) for g in guess]
         for i, value in fixed.items():
             y[i] = np.array([[value]])
         h = 1e-3
         for _ in range(200):
             f, J = self.law.rates_and_jacobian(y, u, p)
-            f = [None if (i in fixed or e is None) else np.broadcast_to(e, (1, 1)) for i, e in enumerate(f)]
-            J = [[None if (i in fixed or e is None) else np.broadcast_to(e, (1, 1)) for e in row]
-                 for i, row in enumerate(J)]
-            F = phi_step(J, f, h)
-            new = [yi if Fi is None else yi + Fi for yi, Fi in zip(y, F)]
+            new = [yi if Fi is None else yi + Fi for yi, Fi in zip(y, phi_step(*_held(J, f, fixed), h))]
             change = max((abs(float(new[i][0, 0] - y[i][0, 0])) / (abs(float(new[i][0, 0])) + 1e-12)
                           for i in free), default=0.0)
             y = new
             if not all(math.isfinite(float(v[0, 0])) for v in y):
-                break
+                return None
             if change < 1e-14 and h > 1e3:
                 return np.array([float(v[0, 0]) for v in y])
             h = min(h * 4.0, 1e9)
-        names = ", ".join(self.law.states[i] for i in free)
-        raise UserError(f"law {self.law.name!r}: no steady state of {names} at the first input of the "
-                        f"procedure (neither Newton, relaxation nor continuation settles); give start values "
-                        f"in the procedure's [initial] table", source=self.law.source)
+        return None
 
     def _steady_shared(self, u, p, fixed, guess):
         """Steady states by :func:`modelgen.lawsim.steady.steady_state`, or None."""
@@ -509,6 +509,32 @@ class Integrator:
             return steady_state(rates, jacobian, np.asarray(guess, dtype=float), fixed)[0]
         except NoSteadyState:
             return None
+
+
+def _affine_step(y: list, terms: list, F: list, k: int, homogeneous: bool) -> list:
+    """One exact step ``y_i <- sum_j E_ij[k] y_j + F_i[k]`` of a linear law (``homogeneous``:
+    F enters column 0 only)."""
+    new = []
+    for i, row in enumerate(terms):
+        acc = np.zeros_like(y[i]) if not row else row[0][1][k] * y[row[0][0]]
+        for j, e in row[1:]:
+            acc += e[k] * y[j]
+        if F[i] is not None:
+            if homogeneous:
+                acc[0] += F[i][k]
+            else:
+                acc += F[i][k]
+        new.append(acc)
+    return new
+
+
+def _held(J: list, f: list, fixed: dict) -> tuple[list, list]:
+    """Jacobian and rates (each entry (1, 1) or None) with the rows of the ``fixed`` states
+    removed (None): those states do not move."""
+    f = [None if (i in fixed or e is None) else np.broadcast_to(e, (1, 1)) for i, e in enumerate(f)]
+    J = [[None if (i in fixed or e is None) else np.broadcast_to(e, (1, 1)) for e in row]
+         for i, row in enumerate(J)]
+    return J, f
 
 
 class PauseMap:
