@@ -600,23 +600,38 @@ def _plan(gaps, shifts, rect, centre_re, tall, options, budget: int) -> list:
     return plan
 
 
-def _arnoldi(pencil: _Pencil, region, options: CEAOptions, executor=None) -> CEAResult:
+def _finite_cover(region) -> tuple[float, float, float, float]:
+    """The rectangle (x0, x1, y0, y1) the shifts must cover (upper half of ``region``);
+    raises :class:`UserError` when its bounds are not finite or beyond ±1e150."""
     rect = upper_cover(region)
     x0, x1, y0, y1 = rect
     width, height = x1 - x0, y1 - y0
-    if not (np.isfinite(width) and np.isfinite(height) and np.isfinite(max(abs(x0), abs(x1), abs(y0), abs(y1)))
-            and max(abs(x0), abs(x1), abs(y0), abs(y1)) < 1e150):
+    bound = max(abs(x0), abs(x1), abs(y0), abs(y1))
+    if not (np.isfinite(width) and np.isfinite(height) and np.isfinite(bound) and bound < 1e150):
         raise UserError(f"region {list(region)}: bounds beyond ±1e150 cannot be covered by shifts; give a finite "
                         "band (1/s, rad/s)", source="region")
-    centre_re = 0.5 * (x0 + x1)
-    tall = height >= 2 * width
-    step = 1e-7 * max(width, height)
+    return rect
+
+
+def _first_plan(rect, centre_re: float, tall: bool, options: CEAOptions) -> list:
+    """The first round's (shift, k): one shift a half-width above the bottom of the
+    rectangle, or for a tall band one per batch slot spread evenly up it."""
+    x0, x1, y0, y1 = rect
+    width, height = x1 - x0, y1 - y0
+    if tall and options.batch > 1:
+        return [(complex(centre_re, y0 + (j + 0.5) * height / options.batch), options.per_shift)
+                for j in range(min(options.batch, options.max_shifts))]
+    return [(complex(centre_re, y0 + 0.5 * min(width, height)), options.per_shift)]
+
+
+def _cover_by_shifts(pencil: _Pencil, rect, centre_re: float, tall: bool, options: CEAOptions, executor):
+    """Rounds of shifted solves until the trusted discs cover ``rect`` or the budget is
+    spent -> (shifts, factorizations, centres, radii, uncovered points)."""
+    x0, x1, y0, y1 = rect
+    step = 1e-7 * max(x1 - x0, y1 - y0)
     shifts: list[_Shift] = []
     factorizations = 0
-    plan = [(complex(centre_re, y0 + 0.5 * min(width, height)), options.per_shift)]
-    if tall and options.batch > 1:  # the first round spread evenly up the band, one shift per slot
-        plan = [(complex(centre_re, y0 + (j + 0.5) * height / options.batch), options.per_shift)
-                for j in range(min(options.batch, options.max_shifts))]
+    plan = _first_plan(rect, centre_re, tall, options)
     while True:
         for shift in _solve_round(pencil, plan, options, step, executor):
             factorizations += 1
@@ -629,6 +644,18 @@ def _arnoldi(pencil: _Pencil, region, options: CEAOptions, executor=None) -> CEA
         plan = _plan(gaps, shifts, rect, centre_re, tall, options, options.max_shifts - factorizations)
         if not plan:
             break
+    return shifts, factorizations, centres, radii, gaps
+
+
+def _arnoldi(pencil: _Pencil, region, options: CEAOptions, executor=None) -> CEAResult:
+    """Shift-and-invert Arnoldi over ``region``: shifts placed until their trusted discs
+    cover it, their eigenpairs merged and mirrored (module doc)."""
+    rect = _finite_cover(region)
+    x0, x1, y0, y1 = rect
+    centre_re = 0.5 * (x0 + x1)
+    tall = y1 - y0 >= 2 * (x1 - x0)
+    shifts, factorizations, centres, radii, gaps = _cover_by_shifts(pencil, rect, centre_re, tall, options,
+                                                                    executor)
     lam, X, eta, _ = _merge([(s.lam, s.X, s.eta) for s in shifts])
     found = X[:, lam.imag >= 0]
     lam, X, eta = _mirror(lam, X, eta, region)
