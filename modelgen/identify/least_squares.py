@@ -354,23 +354,45 @@ class OutputError(_LeastSquares):
         signals = self._start(application, signals)
         if signals is None:
             return self
-        law, opts = self.law, self.options
+        opts = self.options
         mu_s, _ = self._coefficient_statistics(signals)
         stride = max(1, int(round(opts.oe_step / signals.dt))) if opts.oe_step > 0 else 1
         self.stride_ = stride
         self.nodes_ = np.arange(0, signals.n, stride)
-        smoothed, raw = {}, {}
-        coefficient_column = self.coefficient_column()
-        for name, column in law.outputs.items():
-            alpha = opts.alpha_mu if column == coefficient_column else opts.alpha_T
-            smoothed[name] = mu_s if column == coefficient_column else signals.tvr(column, alpha, opts.tvr_tol)[0]
-            raw[name] = signals.raw(column)
-        inputs = np.array([signals.quadratic(law.column(n), opts.tau_inputs) for n in law.inputs])
+        smoothed, raw = self._output_signals(signals, mu_s)
+        inputs = np.array([signals.quadratic(self.law.column(n), opts.tau_inputs) for n in self.law.inputs])
         if not np.all(np.isfinite(inputs)):
             self.reason_ = "non-finite samples"
             return self
         self.smoothed_ = smoothed
         self.u_ = self._grid_inputs(signals, inputs, stride)
+        self._set_targets(signals, smoothed, raw, stride)
+        self._compile_residual(smoothed)
+        self.solution_ = None
+        self.start_params_ = self._start_parameters()
+        if not self._solve(self.start_params_):
+            return self
+        self._finish(signals)
+        return self
+
+    def _output_signals(self, signals, mu_s: np.ndarray) -> tuple[dict, dict]:
+        """Per output: its smoothed signal (the coefficient's own smoothing ``mu_s``, TVR for
+        the others) and its raw samples -> (smoothed, raw)."""
+        opts = self.options
+        smoothed, raw = {}, {}
+        coefficient_column = self.coefficient_column()
+        for name, column in self.law.outputs.items():
+            alpha = opts.alpha_mu if column == coefficient_column else opts.alpha_T
+            smoothed[name] = mu_s if column == coefficient_column else signals.tvr(column, alpha, opts.tvr_tol)[0]
+            raw[name] = signals.raw(column)
+        return smoothed, raw
+
+    def _set_targets(self, signals, smoothed: dict, raw: dict, stride: int) -> None:
+        """The fitted targets on the comparison grid: window means of the raw outputs
+        (``y_``), which windows have a sample (``present_``), the outputs' weights (``w_``:
+        1/noise level of raw against smoothed, or the given ``weights``), the residual
+        weights ``W_`` and the grid step ``dt_``."""
+        law = self.law
         means = [block_means(raw[name], stride) for name in law.outputs]
         self.y_ = np.array([m for m, _ in means])
         present = np.array([c > 0 for _, c in means])
@@ -382,23 +404,27 @@ class OutputError(_LeastSquares):
             self.w_ = self.weights.copy()
         self.W_ = self.w_[:, None] * present
         self.dt_ = signals.dt * stride
+
+    def _compile_residual(self, smoothed: dict) -> None:
+        """The casadi simulation of the law with its measured states started at their first
+        smoothed value and the others free (all free with ``oe_initial == "free"``), and its
+        residual function on the comparison grid."""
+        law = self.law
         free_states = tuple(s for s in law.states
                             if s not in law.outputs and law.initial_state.get(s, "free") == "free")
         measured_states = law.measured_states
-        if opts.oe_initial == "free":
+        if self.options.oe_initial == "free":
             free_states, measured_states = free_states + measured_states, ()
         self.casadi_ = compiled(law.law, measured_states, free_states)
         self.xm_ = np.array([smoothed[s][0] for s in self.casadi_.measured_states])
         self._function = self.casadi_.residual_function(self.nodes_.size)
         self.n_free_states_ = len(self.casadi_.free_states)
-        self.solution_ = None
-        start = dict(law.defaults)
+
+    def _start_parameters(self) -> dict:
+        """The law's defaults, overridden by the finite values of ``start``."""
+        start = dict(self.law.defaults)
         start.update({k: v for k, v in (self.start or {}).items() if np.isfinite(v)})
-        self.start_params_ = start
-        if not self._solve(start):
-            return self
-        self._finish(signals)
-        return self
+        return start
 
     def _grid_inputs(self, signals, inputs: np.ndarray, stride: int) -> np.ndarray:
         """The inputs on the comparison grid (n_u, n_nodes): with ``stride`` > 1 the means of
