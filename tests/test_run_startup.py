@@ -6,7 +6,7 @@ import concurrent.futures
 import pytest
 
 from modelgen.data import synth
-from modelgen.identify.fit import warm_worker
+from modelgen.uq.tasks import warm_worker
 from modelgen.report import figures as F
 from modelgen.report.pool import FigurePool, _Drawing
 from modelgen.runtime.executor import Executor, ProcessExecutor

@@ -92,7 +92,7 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     from ..data import parse_column_mapping
     from ..report.equations import model_equations
     from ..data.synth import prefetch_default_procedure
-    from ..identify.fit import warm_worker
+    from ..uq.tasks import warm_worker
     from ..report.pool import FigurePool
     from ..report.write import summary_json, write_outputs
     from .. import registry

@@ -48,19 +48,6 @@ __all__ = ["FitOptions", "PreparedLaw", "ApplicationFit", "BatchRefit", "Estimat
 STRATEGIES = {"equation-error": EquationError, "algebraic": AlgebraicLeastSquares, "output-error": OutputError}
 
 
-def warm_worker() -> bool:
-    """A worker process's start-up before its first fit (:meth:`~modelgen.runtime.executor.Executor.warm`):
-    the modules the study's fit tasks unpickle and call (the models' derivations and
-    compiled evaluators are not touched: on a cold cache this process builds them)."""
-    import scipy.fft  # noqa: F401  (correlation times of the residuals)
-
-    from ..codegen import simulate  # noqa: F401  (the compiled law simulator)
-    from ..symbolic import derive  # noqa: F401  (the prepared laws' classes)
-    from ..uq import tasks  # noqa: F401  (the study's task functions)
-
-    return True
-
-
 def choose_strategy(law: PreparedLaw, options: FitOptions) -> str:
     """The strategy for ``law``: the option, else the law file's ``[fit] strategy``, else by
     what the law allows. A request the law cannot meet is a one-line error."""

@@ -107,6 +107,19 @@ def band_record(model: str, estimator, alphas) -> AppRecord:
     return rec
 
 
+def warm_worker() -> bool:
+    """A worker process's start-up before its first fit (:meth:`~modelgen.runtime.executor.Executor.warm`):
+    the modules the study's fit tasks unpickle and call (the models' derivations and
+    compiled evaluators are not touched: on a cold cache this process builds them)."""
+    import scipy.fft  # noqa: F401  (correlation times of the residuals)
+
+    from ..codegen import simulate  # noqa: F401  (the compiled law simulator)
+    from ..symbolic import derive  # noqa: F401  (the prepared laws' classes)
+    from ..identify import fit  # noqa: F401  (the fit driver the tasks call)
+
+    return True
+
+
 def fit_chunk(task: tuple) -> list[AppRecord]:
     """Executor task: fit every model to every application of one chunk.
 
