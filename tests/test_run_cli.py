@@ -67,3 +67,19 @@ def test_progress_bar_on_a_terminal():
     assert "identification: 4 tasks" not in text               # no plain line on a terminal
     assert text.rstrip().splitlines()[-1].startswith("modelgen: identification: done in ")
     logs.configure()
+
+
+def test_console_gives_p_stable_given_data_where_identification_uncertainty_was_propagated(capsys):
+    from modelgen.commands.run import _echo_results
+
+    sampling = {"level": 0.95, "lo": 0.19, "hi": 0.45, "from": "sequence model", "model": {"memory": 45.8}}
+    base = {"p_stable": {"nominal": 0.321, "min": 0.286, "max": 0.386}, "sampling": sampling,
+            "bootstrap": {"block_length": 35}, "n_applications": 461, "n_failed": 0}
+    pooled = {**base, "pooling": {"p_stable": {"expected": 0.3263, "level": 0.95, "lo": 0.3147, "hi": 0.3378}}}
+    _echo_results({"results": {"rich": pooled, "plain": base}, "data": {}}, "out", 7.0)
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("rich: P(stable) = 0.3210  [0.2860, 0.3860] (alpha = 0), 95 % CI 0.1900..0.4500")
+    assert lines[1].startswith("rich: P(stable | data) = 0.3263, 95 % 0.3147..0.3378 (each application's")
+    assert lines[2].startswith("plain: P(stable) = ")
+    assert not any(x.startswith("plain: P(stable | data)") for x in lines)
+    assert lines[-1] == "report: out/report.html  (7.0 s)"

@@ -156,25 +156,38 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
         result.summary["provenance"]["cpu_timings"] = stages.cpu
         write_text(staging.path / "summary.json", summary_json(result.summary))
     if not quiet:
-        for name, r in result.summary["results"].items():
-            p = r["p_stable"]
-            ci = r["sampling"]
-            fit = r.get("adequacy", {})
-            if not p.get("determined", True):
-                click.echo(f"{name}: P(stable) not determined ({r['n_applications']} applications usable, "
-                           f"{r['n_failed']} excluded)")
-            else:
-                click.echo(f"{name}: P(stable) = {p['nominal']:.4f}  [{p['min']:.4f}, {p['max']:.4f}] (alpha = 0), "
-                           f"{100 * ci['level']:.0f} % CI {ci['lo']:.4f}..{ci['hi']:.4f} "
-                           f"({ci['from']}; bootstrap block {r['bootstrap']['block_length']:g}, sequence-model "
-                           f"memory {ci['model']['memory']:.3g}), "
-                           f"{r['n_applications']} applications, {r['n_failed']} excluded")
-            if fit.get("sentence"):
-                click.echo(f"{name}: {fit['sentence']}")
-        if result.summary["data"].get("synthetic"):
-            click.echo("data: the built-in synthetic procedure (demonstration numbers, not a measurement; "
-                       "give yours with --data)")
-        click.echo(f"report: {out_dir}/report.html  ({stages.timings['total']:.1f} s)")
+        _echo_results(result.summary, out_dir, stages.timings["total"])
+
+
+def _echo_results(summary: dict, out_dir, seconds: float) -> None:
+    """The console's lines per model: P(stable) with its alpha = 0 cut and sampling interval
+    (or "not determined"), P(stable | data) where the identification uncertainty was
+    propagated, the adequacy sentence; then what the data were and where the report is."""
+    for name, r in summary["results"].items():
+        p = r["p_stable"]
+        ci = r["sampling"]
+        fit = r.get("adequacy", {})
+        if not p.get("determined", True):
+            click.echo(f"{name}: P(stable) not determined ({r['n_applications']} applications usable, "
+                       f"{r['n_failed']} excluded)")
+        else:
+            click.echo(f"{name}: P(stable) = {p['nominal']:.4f}  [{p['min']:.4f}, {p['max']:.4f}] (alpha = 0), "
+                       f"{100 * ci['level']:.0f} % CI {ci['lo']:.4f}..{ci['hi']:.4f} "
+                       f"({ci['from']}; bootstrap block {r['bootstrap']['block_length']:g}, sequence-model "
+                       f"memory {ci['model']['memory']:.3g}), "
+                       f"{r['n_applications']} applications, {r['n_failed']} excluded")
+        given_data = r.get("pooling", {}).get("p_stable")
+        if given_data and given_data.get("expected") is not None and "lo" in given_data:
+            click.echo(f"{name}: P(stable | data) = {given_data['expected']:.4f}, "
+                       f"{100 * given_data['level']:.0f} % {given_data['lo']:.4f}..{given_data['hi']:.4f} "
+                       "(each application's identification uncertainty as a probability of stability; "
+                       "this sequence of applications only)")
+        if fit.get("sentence"):
+            click.echo(f"{name}: {fit['sentence']}")
+    if summary["data"].get("synthetic"):
+        click.echo("data: the built-in synthetic procedure (demonstration numbers, not a measurement; "
+                   "give yours with --data)")
+    click.echo(f"report: {out_dir}/report.html  ({seconds:.1f} s)")
 
 
 def _fe_options(assignments, ranges, solver, checks, points):
