@@ -138,3 +138,16 @@ def test_bias_figures_take_each_models_own_time_axis(result):
     figs = write.build_figures(dc_replace(result, example=example))
     names = [f.name for f in figs]
     assert {"bias_m_coulomb.png", "bias_m_ostermeyer.png", "comparison_bias.png"} <= set(names)
+
+
+def test_report_gives_p_stable_given_data_where_it_was_computed(result, tmp_path):
+    import copy
+
+    from modelgen.report.html import render
+
+    summary = copy.deepcopy(result.summary)
+    summary["results"]["m_ostermeyer"]["pooling"] = {"p_stable": {"expected": 0.3263, "lo": 0.3147, "hi": 0.3378}}
+    html = render(summary, [], {}, {n: n for n in summary["results"]})
+    row = html[html.index("P(stable | data): each"):]
+    row = row[:row.index("</tr>")]
+    assert row.count("<td>") == 2 and "<td>–</td>" in row and "0.326 (0.315 … 0.338)" in row
