@@ -176,6 +176,8 @@ def main() -> int:
     WORKERS[0] = args.workers
     print(f"start: {_load()}", flush=True)
     n_cold = args.repeat if args.cold is None else args.cold
+    if n_cold < 1:
+        parser.error("--cold: at least 1 (the warm runs use the first cold run's cache)")
     impls = {"current": sys.executable}
     if args.baseline_python:
         impls["baseline"] = args.baseline_python
