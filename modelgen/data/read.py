@@ -848,82 +848,161 @@ class Procedure:
     def preparation(self) -> dict:
         """What the reader did over all applications: settings, totals, offsets, notes."""
         records = [a.decisions() for a in self.index if a.preparation is not None]
-        total = {k: int(sum(r[k] for r in records)) for k in
-                 ("n_rows", "n_analysed", "trimmed_before", "trimmed_after", "n_bridged", "n_nonfinite",
-                  "n_spikes", "n_excursions", "n_rows_inserted", "n_time_filled", "n_resampled")}
-        offsets = [r["force_offset_n"] for r in records]
-        applied = [r["force_offset_applied_n"] for r in records if r["force_offset_applied_n"]]
-        notes = Counter(n for r in records for n in r["reader_notes"].split("; ") if n)
         return {
             "options": self.options.describe(),
-            **total,
-            "applications_trimmed": sum(1 for r in records if r["trimmed_before"] or r["trimmed_after"]),
-            "applications_bridged": sum(1 for r in records if r["n_bridged"]),
-            "applications_resampled": sum(1 for a in self.index
-                                          if a.preparation is not None and a.preparation.resample is not None),
-            "force_offset_n": ({**_spread(offsets), "n_estimated": sum(1 for v in offsets if math.isfinite(v))}
-                               if _spread(offsets) else None),
+            **_preparation_totals(records),
+            **_applications_prepared(self.index, records),
+            "force_offset_n": _estimated_offsets([r["force_offset_n"] for r in records]),
             "force_offset_policy": self.options.force_offset,
-            "force_offset_applied": {"n_applications": len(applied), **(_spread(applied) or {})},
-            "notes": dict(notes.most_common(10)),
+            "force_offset_applied": _applied_offsets(records),
+            "notes": _reader_notes(records),
         }
 
     def info(self, per_application: bool = False) -> dict:
         """Summary: counts, sampling rate, durations, value ranges (of the analysed samples),
         the reader's preparation, problems found; ``per_application`` adds one record per
         application (id, rows, status, reason and :data:`READER_COLUMNS`)."""
-        idx = self.index
-        ok = [a for a in idx if a.status == "ok"]
-        rates = [a.rate_hz for a in idx]
-        durations = [a.decisions()["n_analysed"] / a.rate_hz for a in idx
-                     if math.isfinite(a.rate_hz) and a.rate_hz > 0]
-        ids = np.array([a.id for a in idx], dtype=np.int64)
-        n_skipped, skipped = _skipped_ids(ids)
-        ranges = {}
-        for col in ("time", "mu", "temperature", "normal_force", "velocity"):
-            lo = [a.t_start if col == "time" else a.min.get(col, math.nan) for a in idx]
-            hi = [a.t_end if col == "time" else a.max.get(col, math.nan) for a in idx]
-            lo = [v for v in lo if math.isfinite(v)]
-            hi = [v for v in hi if math.isfinite(v)]
-            ranges[col] = [min(lo), max(hi)] if lo and hi else None
-        mean_mu = np.array([a.mean.get("mu", math.nan) for a in ok])
-        mean_mu = mean_mu[np.isfinite(mean_mu)]
-        problems = [f"application {a.id} ({a.source + ', ' if a.source else ''}row {a.first_row}): {a.reason}"
-                    for a in idx if a.status != "ok"]
-        if n_skipped:
-            shown = ", ".join(map(str, skipped)) + (f" ... ({n_skipped} in total)" if n_skipped > len(skipped) else "")
-            problems.append(f"application ids skipped: {shown}")
-        power = [a.mean_power for a in ok if math.isfinite(a.mean_power)]
         from .reasons import reason_counts
 
-        layout = _csv_layout(_head_lines(_csv_head(self.path))) if self.format == "csv" else None
+        idx = self.index
+        ok = [a for a in idx if a.status == "ok"]
+        dialect = self._csv_dialect()
         out = {
             "path": str(self.path),
             "format": self.format,
-            **({"csv_dialect": dict(zip(("delimiter", "decimal_point", "units_row"), layout))}
-               if layout else {}),
+            **dialect,
             "columns": {k: v for k, v in self.columns.items() if k != v},
             "n_applications": len(idx),
             "n_ok": len(ok),
             "n_failed": len(idx) - len(ok),
             "n_samples": int(sum(a.n_samples for a in idx)),
-            "rate_hz": _spread(rates),
-            "duration_s": _spread(durations),
-            "ranges": ranges,
-            "mean_mu": ({"mean": float(mean_mu.mean()), "std": float(mean_mu.std()),
-                         "min": float(mean_mu.min()), "max": float(mean_mu.max())}
-                        if mean_mu.size else None),
-            "reference_power_w": float(np.median(power)) if power else None,
+            "rate_hz": _spread([a.rate_hz for a in idx]),
+            "duration_s": _spread(_analysed_durations(idx)),
+            "ranges": _value_ranges(idx),
+            "mean_mu": _mean_mu_over(ok),
+            "reference_power_w": _reference_power(ok),
             "preparation": self.preparation(),
             "failure_reasons": dict(reason_counts(a.reason for a in idx if a.status != "ok")),
-            "problems": problems,
+            "problems": _problems(idx),
         }
         if per_application:
-            out["applications"] = [{"id": a.id, "first_row": a.first_row, "status": a.status,
-                                    "reason": a.reason, "rate_hz": a.rate_hz,
-                                    **({"source": a.source, "metadata": a.metadata} if a.source else {}),
-                                    **a.decisions()} for a in idx]
+            out["applications"] = [_application_record(a) for a in idx]
         return out
+
+    def _csv_dialect(self) -> dict:
+        """``{"csv_dialect": {delimiter, decimal_point, units_row}}`` of a CSV file as its
+        head reads; ``{}`` for other formats or when no dialect is recognised."""
+        layout = _csv_layout(_head_lines(_csv_head(self.path))) if self.format == "csv" else None
+        if not layout:
+            return {}
+        return {"csv_dialect": dict(zip(("delimiter", "decimal_point", "units_row"), layout))}
+
+
+#: the totals of :meth:`Procedure.preparation`, summed over the applications' decisions
+_PREPARATION_TOTALS = ("n_rows", "n_analysed", "trimmed_before", "trimmed_after", "n_bridged", "n_nonfinite",
+                       "n_spikes", "n_excursions", "n_rows_inserted", "n_time_filled", "n_resampled")
+
+
+def _preparation_totals(records: list[dict]) -> dict:
+    """Each of :data:`_PREPARATION_TOTALS` summed over the applications' decision records."""
+    return {k: int(sum(r[k] for r in records)) for k in _PREPARATION_TOTALS}
+
+
+def _applications_prepared(index: list[ApplicationSummary], records: list[dict]) -> dict:
+    """How many applications were trimmed, bridged and resampled."""
+    return {
+        "applications_trimmed": sum(1 for r in records if r["trimmed_before"] or r["trimmed_after"]),
+        "applications_bridged": sum(1 for r in records if r["n_bridged"]),
+        "applications_resampled": sum(1 for a in index
+                                      if a.preparation is not None and a.preparation.resample is not None),
+    }
+
+
+def _estimated_offsets(offsets: list[float]) -> dict | None:
+    """Spread (min, median, max) of the estimated normal-force offsets and how many
+    applications had one; None when none was estimated."""
+    spread = _spread(offsets)
+    if not spread:
+        return None
+    return {**spread, "n_estimated": sum(1 for v in offsets if math.isfinite(v))}
+
+
+def _applied_offsets(records: list[dict]) -> dict:
+    """Number of applications with a normal-force offset subtracted and the spread of those offsets."""
+    applied = [r["force_offset_applied_n"] for r in records if r["force_offset_applied_n"]]
+    return {"n_applications": len(applied), **(_spread(applied) or {})}
+
+
+def _reader_notes(records: list[dict]) -> dict:
+    """The ten most frequent reader notes over all applications, with their counts."""
+    notes = Counter(n for r in records for n in r["reader_notes"].split("; ") if n)
+    return dict(notes.most_common(10))
+
+
+def _analysed_durations(index: list[ApplicationSummary]) -> list[float]:
+    """Duration (s) of each application's analysed samples, where its rate is known."""
+    return [a.decisions()["n_analysed"] / a.rate_hz for a in index
+            if math.isfinite(a.rate_hz) and a.rate_hz > 0]
+
+
+def _value_range(index: list[ApplicationSummary], col: str) -> list[float] | None:
+    """[lowest, highest] finite value of one signal over all applications; None if there is none."""
+    lo = [a.t_start if col == "time" else a.min.get(col, math.nan) for a in index]
+    hi = [a.t_end if col == "time" else a.max.get(col, math.nan) for a in index]
+    lo = [v for v in lo if math.isfinite(v)]
+    hi = [v for v in hi if math.isfinite(v)]
+    return [min(lo), max(hi)] if lo and hi else None
+
+
+def _value_ranges(index: list[ApplicationSummary]) -> dict:
+    """:func:`_value_range` of time, mu, temperature, normal force and velocity."""
+    return {col: _value_range(index, col) for col in ("time", "mu", "temperature", "normal_force", "velocity")}
+
+
+def _mean_mu_over(ok: list[ApplicationSummary]) -> dict | None:
+    """Mean, std, min and max over the usable applications of their mean friction
+    coefficient; None when no application has one."""
+    mean_mu = np.array([a.mean.get("mu", math.nan) for a in ok])
+    mean_mu = mean_mu[np.isfinite(mean_mu)]
+    if not mean_mu.size:
+        return None
+    return {"mean": float(mean_mu.mean()), "std": float(mean_mu.std()),
+            "min": float(mean_mu.min()), "max": float(mean_mu.max())}
+
+
+def _reference_power(ok: list[ApplicationSummary]) -> float | None:
+    """Median over the usable applications of their mean |F_n v| (W); None when there is none."""
+    power = [a.mean_power for a in ok if math.isfinite(a.mean_power)]
+    return float(np.median(power)) if power else None
+
+
+def _problems(index: list[ApplicationSummary]) -> list[str]:
+    """One line per failed application (id, source, row, reason), then the skipped ids."""
+    problems = [f"application {a.id} ({a.source + ', ' if a.source else ''}row {a.first_row}): {a.reason}"
+                for a in index if a.status != "ok"]
+    skipped = _skipped_ids_line(np.array([a.id for a in index], dtype=np.int64))
+    if skipped:
+        problems.append(skipped)
+    return problems
+
+
+def _skipped_ids_line(ids: np.ndarray) -> str | None:
+    """``application ids skipped: 3, 4 ...`` (the first ten, then the total) or None when
+    no id between the first and the last is missing."""
+    n_skipped, skipped = _skipped_ids(ids)
+    if not n_skipped:
+        return None
+    shown = ", ".join(map(str, skipped)) + (f" ... ({n_skipped} in total)" if n_skipped > len(skipped) else "")
+    return f"application ids skipped: {shown}"
+
+
+def _application_record(a: ApplicationSummary) -> dict:
+    """One application's record in ``info(per_application=True)``: id, row, status, reason,
+    rate, its source and metadata (if from a profile's file) and its decisions."""
+    return {"id": a.id, "first_row": a.first_row, "status": a.status,
+            "reason": a.reason, "rate_hz": a.rate_hz,
+            **({"source": a.source, "metadata": a.metadata} if a.source else {}),
+            **a.decisions()}
 
 
 def open_procedure(path, columns: dict[str, str] | None = None, options: ReadOptions | dict | None = None,
