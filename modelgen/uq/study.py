@@ -222,48 +222,87 @@ def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s, step) -
     _mark_without_scale(records, scale)
     ok = np.array([r.usable for r in records], dtype=bool)
     idx = np.flatnonzero(ok)
-    raw = np.full((n, P, len(names)), np.nan)
-    for i in idx:
-        rec = records[i]
-        # an application that borrows from the population has no band: its nominal point everywhere
-        raw[i] = rec.grid_params if rec.grid_params is not None else [rec.params[k] for k in names]
+    raw = _grid_parameters(records, idx, P, names)
     flat = {k: raw[idx].reshape(-1, len(names))[:, j] for j, k in enumerate(names)}
     model_flat = _model_units(name, flat, np.repeat(scale[idx], P))
-    values = np.full((n, P), np.nan)
     ids = np.array([r.application for r in records], dtype=np.int64)
-    if idx.size:
-        peak = np.tile(np.arange(P) == grid.peak, idx.size)
-        values[idx] = step.max_real(model_flat, np.repeat(ids[idx], P), peak).reshape(idx.size, P)
-    nominal = values[:, grid.peak].copy()
-    invalid = ok & ~np.isfinite(nominal)
-    if invalid.any():
-        peak_params = {k: raw[invalid][:, grid.peak, j] for j, k in enumerate(names)}
-        peak_model = _model_units(name, peak_params, scale[invalid])
-        reasons = step.reasons(peak_model, ids[invalid])
-        for i, why in zip(np.flatnonzero(invalid), reasons):
-            records[i].status, records[i].borrowed = "failed", ()
-            # the model's own reason first: it is the kind the one-line summary counts
-            records[i].reason = f"{why} (invalid steady state)" if why else "max Re not finite"
-        values[invalid] = np.nan
+    values = _grid_max_real(model_flat, ids, idx, grid, step)
+    nominal = _mark_invalid_steady_states(name, records, values, raw, scale, ids, ok, grid.peak, names, step)
     nominal = _mark_unstable_laws(name, records, nominal, values, raw, scale, grid.peak, names, step)
-    corner_lo, corner_hi = grid.corner_envelope(values)
-    with np.errstate(invalid="ignore"):
-        lower = np.fmin(corner_lo[0], nominal)
-        upper = np.fmax(corner_hi[0], nominal)
-    lower[~np.isfinite(nominal)] = np.nan
-    upper[~np.isfinite(nominal)] = np.nan
-    params_model = {k: np.full(n, np.nan) for k in names}
-    peak_model_all = {k: model_flat[k].reshape(idx.size, P)[:, grid.peak] for k in names} if idx.size else {}
-    for k in names:
-        if idx.size:
-            params_model[k][idx] = peak_model_all[k]
-        params_model[k][~np.isfinite(nominal)] = np.nan
+    lower, upper = _bounding_curves(grid, values, nominal)
+    params_model = _nominal_model_parameters(model_flat, names, idx, P, grid.peak, nominal)
     units = {k: model.parameter_info[k].unit for k in names if k in model.parameter_info}
     return ModelStudy(name, label_of(model), law.name, names, units, records, grid, values,
                       nominal, lower, upper, params_model, bands=tuple(law.bands), law_states=len(law.states),
                       law_inputs=len(law.inputs),
                       output_units={k: law.units.get(k, "") for k in law.bands}, scale=scale,
                       fe=step if hasattr(step, "summary") else None)
+
+
+def _grid_parameters(records: list[AppRecord], idx: np.ndarray, P: int, names: tuple[str, ...]) -> np.ndarray:
+    """The law's parameters (law units) on every grid point of every usable application,
+    (n, P, k); NaN for the others. An application that borrows from the population has no
+    band: its nominal point everywhere."""
+    raw = np.full((len(records), P, len(names)), np.nan)
+    for i in idx:
+        rec = records[i]
+        raw[i] = rec.grid_params if rec.grid_params is not None else [rec.params[k] for k in names]
+    return raw
+
+
+def _grid_max_real(model_flat: dict, ids: np.ndarray, idx: np.ndarray, grid, step) -> np.ndarray:
+    """Max Re (n, P) of the usable applications' grid points in one batched call of the
+    stability ``step``; NaN for the others."""
+    P = len(grid)
+    values = np.full((ids.size, P), np.nan)
+    if idx.size:
+        peak = np.tile(np.arange(P) == grid.peak, idx.size)
+        values[idx] = step.max_real(model_flat, np.repeat(ids[idx], P), peak).reshape(idx.size, P)
+    return values
+
+
+def _mark_invalid_steady_states(name, records, values, raw, scale, ids, ok, peak, names, step) -> np.ndarray:
+    """A usable application whose nominal max Re is not finite has no valid equilibrium:
+    marked failed with the step's reason, its row of ``values`` set to NaN (in place).
+    Returns the nominal max Re (the peak column of ``values`` before that masking)."""
+    nominal = values[:, peak].copy()
+    invalid = ok & ~np.isfinite(nominal)
+    if not invalid.any():
+        return nominal
+    peak_params = {k: raw[invalid][:, peak, j] for j, k in enumerate(names)}
+    peak_model = _model_units(name, peak_params, scale[invalid])
+    reasons = step.reasons(peak_model, ids[invalid])
+    for i, why in zip(np.flatnonzero(invalid), reasons):
+        records[i].status, records[i].borrowed = "failed", ()
+        # the model's own reason first: it is the kind the one-line summary counts
+        records[i].reason = f"{why} (invalid steady state)" if why else "max Re not finite"
+    values[invalid] = np.nan
+    return nominal
+
+
+def _bounding_curves(grid, values: np.ndarray, nominal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The lower and upper max Re curves: the alpha = 0 corner envelope joined with the
+    nominal curve; NaN where the nominal is not finite."""
+    corner_lo, corner_hi = grid.corner_envelope(values)
+    with np.errstate(invalid="ignore"):
+        lower = np.fmin(corner_lo[0], nominal)
+        upper = np.fmax(corner_hi[0], nominal)
+    lower[~np.isfinite(nominal)] = np.nan
+    upper[~np.isfinite(nominal)] = np.nan
+    return lower, upper
+
+
+def _nominal_model_parameters(model_flat: dict, names: tuple[str, ...], idx: np.ndarray, P: int, peak: int,
+                              nominal: np.ndarray) -> dict:
+    """Each application's nominal (peak) parameters in model units, (n,) per name; NaN where
+    the nominal max Re is not finite."""
+    params_model = {k: np.full(nominal.size, np.nan) for k in names}
+    peak_model_all = {k: model_flat[k].reshape(idx.size, P)[:, peak] for k in names} if idx.size else {}
+    for k in names:
+        if idx.size:
+            params_model[k][idx] = peak_model_all[k]
+        params_model[k][~np.isfinite(nominal)] = np.nan
+    return params_model
 
 
 def _mark_unstable_laws(name, records, nominal, values, raw, scale, peak, names, step) -> np.ndarray:
@@ -316,31 +355,17 @@ def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | No
     (n, k): the applications' design covariates for the sequence model (:func:`.longrun.design_features`)."""
     valid = np.isfinite(ms.nominal)
     g = ms.grid
-    lo, hi = g.envelope(ms.values[valid])
-    p_lo, p_hi = fuzzy.p_stable_cuts(lo, hi)
-    interior = fuzzy.interior_more_extreme(g, ms.values[valid])
+    fuzzy_entry = _fuzzy_summary(g, ms.values[valid])
     boot = bootstrap.bootstrap_p_stable(
         {"nominal": ms.nominal, "min": ms.upper, "max": ms.lower},
         n_boot=opts.n_boot, seed=opts.seed, level=opts.ci_level, method=opts.bootstrap_method,
         block_length=None if block is None else block[0])
     meta = boot.pop("_meta")
-    band = {}
-    for output in ms.band_names():
-        widths = [r.bands[output][1] - r.bands[output][0] for r, v in zip(ms.records, valid)
-                  if v and output in r.bands]
-        band[f"{output}_width_mean"] = float(np.mean(widths)) if widths else float("nan")
-        band[f"{output}_width_median"] = float(np.median(widths)) if widths else float("nan")
-    strategies: dict[str, int] = {}
-    for r in ms.records:
-        if r.strategy:
-            strategies[r.strategy] = strategies.get(r.strategy, 0) + 1
+    band = _band_widths(ms, valid)
+    strategies = _count(r.strategy for r in ms.records if r.strategy)
     n_fail = int(np.sum(~valid))
-    reasons: dict[str, int] = {}
-    for r, v in zip(ms.records, valid):
-        if not v:
-            reasons[r.reason] = reasons.get(r.reason, 0) + 1
+    reasons = _count(r.reason for r, v in zip(ms.records, valid) if not v)
     fit = adequacy.verdict(ms.records, valid, ms.label, bool(ms.n_law_states() or ms.law_inputs))
-    determined = fit["p_stable_determined"]
     return {
         "label": ms.label,
         "friction_law": ms.law,
@@ -348,30 +373,72 @@ def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | No
         "friction_law_states": ms.n_law_states(),
         "bands": list(ms.band_names()),
         "strategies": strategies,
-        "p_stable": {"nominal": cdf.p_stable(ms.nominal), "min": cdf.p_stable(ms.upper),
-                     "max": cdf.p_stable(ms.lower), "determined": determined,
-                     "method": "alpha = 1: fitted law; alpha = 0: corners of the band (and the fitted law)"
-                               + ("" if determined else "; NOT DETERMINED: " + fit["sentence"])},
+        "p_stable": _p_stable_summary(ms, fit),
         "n_applications": int(valid.sum()),
         "n_failed": n_fail,
         "failure_reasons": reasons,
         "alpha_levels": [float(a) for a in g.alphas],
-        "fuzzy": {"alpha": [float(a) for a in g.alphas], "lower": [float(x) for x in p_lo],
-                  "upper": [float(x) for x in p_hi],
-                  "interior_more_extreme": [int(c) for c in interior],
-                  "corners_are_extremes": bool(np.all(interior == 0)),
-                  "points_per_application": len(g), "band_dimensions": g.dim},
-        "bootstrap": {"level": meta["level"], "n_boot": meta["n_boot"], **boot,
-                      "method": meta["method"], "block_length": meta["block_length"],
-                      "lag1_autocorrelation": meta["lag1_autocorrelation"]["nominal"],
-                      "lag1_autocorrelation_indicator": meta["lag1_autocorrelation_indicator"]["nominal"],
-                      "block_length_from": (block[1] if block is not None else "this model's curves") or None},
+        "fuzzy": fuzzy_entry,
+        "bootstrap": _bootstrap_summary(boot, meta, block),
         "sampling": sampling.interval(ms.nominal, boot["nominal"], meta, opts.ci_level, opts.seed, design),
         "max_real": {"nominal": cdf.moments(ms.nominal), "min": cdf.moments(ms.lower),
                      "max": cdf.moments(ms.upper)},
         "band": band,
         "monte_carlo": None,
     }
+
+
+def _fuzzy_summary(g, values: np.ndarray) -> dict:
+    """The fuzzy alpha-cuts of P(stable) from the usable applications' grid ``values``, and
+    the check that no interior grid point is more extreme than the corners."""
+    lo, hi = g.envelope(values)
+    p_lo, p_hi = fuzzy.p_stable_cuts(lo, hi)
+    interior = fuzzy.interior_more_extreme(g, values)
+    return {"alpha": [float(a) for a in g.alphas], "lower": [float(x) for x in p_lo],
+            "upper": [float(x) for x in p_hi],
+            "interior_more_extreme": [int(c) for c in interior],
+            "corners_are_extremes": bool(np.all(interior == 0)),
+            "points_per_application": len(g), "band_dimensions": g.dim}
+
+
+def _band_widths(ms: ModelStudy, valid: np.ndarray) -> dict:
+    """Mean and median width of each output's band over the usable applications (NaN when
+    none has that band)."""
+    band = {}
+    for output in ms.band_names():
+        widths = [r.bands[output][1] - r.bands[output][0] for r, v in zip(ms.records, valid)
+                  if v and output in r.bands]
+        band[f"{output}_width_mean"] = float(np.mean(widths)) if widths else float("nan")
+        band[f"{output}_width_median"] = float(np.median(widths)) if widths else float("nan")
+    return band
+
+
+def _count(keys) -> dict:
+    """How often each key occurs, in order of first occurrence."""
+    counts: dict = {}
+    for key in keys:
+        counts[key] = counts.get(key, 0) + 1
+    return counts
+
+
+def _p_stable_summary(ms: ModelStudy, fit: dict) -> dict:
+    """P(stable) of the nominal, min and max curves, and whether the fit adequacy lets it be
+    read as determined."""
+    determined = fit["p_stable_determined"]
+    return {"nominal": cdf.p_stable(ms.nominal), "min": cdf.p_stable(ms.upper),
+            "max": cdf.p_stable(ms.lower), "determined": determined,
+            "method": "alpha = 1: fitted law; alpha = 0: corners of the band (and the fitted law)"
+                      + ("" if determined else "; NOT DETERMINED: " + fit["sentence"])}
+
+
+def _bootstrap_summary(boot: dict, meta: dict, block: tuple[float, str] | None) -> dict:
+    """The bootstrap entry: the intervals of ``boot`` with the resampling's level, method,
+    block length (and the series that set it) and lag-1 autocorrelations."""
+    return {"level": meta["level"], "n_boot": meta["n_boot"], **boot,
+            "method": meta["method"], "block_length": meta["block_length"],
+            "lag1_autocorrelation": meta["lag1_autocorrelation"]["nominal"],
+            "lag1_autocorrelation_indicator": meta["lag1_autocorrelation_indicator"]["nominal"],
+            "block_length_from": (block[1] if block is not None else "this model's curves") or None}
 
 
 def model_series(ms: ModelStudy) -> dict:
