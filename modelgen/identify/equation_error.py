@@ -222,6 +222,42 @@ def _coefficient_likelihood(coefs: list, cov: np.ndarray) -> dict | None:
     return {"space": "coefficients", "estimate": flat, "covariance": cov}
 
 
+def _unidentified(lib, rel, flagged, unexplained, max_rel_se):
+    """Indices of the parameters the data do not determine, by kind: ``degenerate`` (a term
+    it multiplies is flagged collinear), ``flat`` (it enters a rate the law does not explain)
+    and ``vague`` (relative standard error not within ``max_rel_se``); each parameter in the
+    first kind that applies."""
+    deps, names = lib.depends_on(), lib.parameters
+    degenerate = [i for i, p in enumerate(names) if any(k in flagged[j] for j, k in deps[p])]
+    flat = [i for i, p in enumerate(names)
+            if i not in degenerate and any(j in unexplained for j, _ in deps[p])]
+    vague = [i for i in range(len(names))
+             if i not in degenerate and i not in flat and not rel[i] <= max_rel_se]
+    return degenerate, flat, vague
+
+
+def _identifiability_sentences(lib, opts, degenerate, flat, vague, flagged, unexplained):
+    """One sentence per kind of undetermined parameter (:func:`_unidentified`), the last one
+    ending with the likely cause."""
+    names = lib.parameters
+    parts = []
+    if degenerate:
+        groups = [f"{lib.states[j]}' terms {', '.join(lib.term_names(j)[k] for k in sorted(t))}"
+                  for j, t in enumerate(flagged) if t]
+        parts.append(f"{', '.join(names[i] for i in degenerate)} not separable: collinear "
+                     f"library columns ({'; '.join(groups)})")
+    if flat:
+        rates = ", ".join(f"{lib.states[j]}'" for j in unexplained)
+        parts.append(f"{', '.join(names[i] for i in flat)} not determined by the data "
+                     f"(the law explains less than {opts.min_r2:.0%} of the variance of {rates})")
+    if vague:
+        parts.append(f"{', '.join(names[i] for i in vague)} not determined by the data "
+                     f"(standard error > {opts.max_rel_se:g} x value)")
+    if parts:
+        parts[-1] += "; the inputs or states do not vary enough within the application"
+    return parts
+
+
 class EquationError(Estimator):
     """TVR + known-structure regression (every state measured). See the module doc."""
 
@@ -317,34 +353,23 @@ class EquationError(Estimator):
         return smoothers, noise
 
     def _identifiability(self, raw, errors, flagged, unexplained):
+        """The parameters the data do not determine (sorted indices) and one sentence per
+        kind: not separable (collinear library columns), not explained (a rate the law
+        explains too little of), vague (relative standard error above ``max_rel_se``)."""
         lib, opts = self.law.library, self.options
-        deps = lib.depends_on()
+        rel = self._relative_errors(raw, errors)
+        degenerate, flat, vague = _unidentified(lib, rel, flagged, unexplained, opts.max_rel_se)
+        parts = _identifiability_sentences(lib, opts, degenerate, flat, vague, flagged, unexplained)
+        return sorted(degenerate + flat + vague), parts
+
+    def _relative_errors(self, raw, errors):
+        """Each parameter's standard error relative to its value, recorded as ``rel_se_<p>``
+        in the diagnostics."""
         with np.errstate(divide="ignore", invalid="ignore"):
             rel = errors / np.abs(raw)
-        for p, e in zip(lib.parameters, rel):
+        for p, e in zip(self.law.library.parameters, rel):
             self.diagnostics_[f"rel_se_{p}"] = float(e)
-        names = lib.parameters
-        degenerate = [i for i, p in enumerate(names) if any(k in flagged[j] for j, k in deps[p])]
-        flat = [i for i, p in enumerate(names)
-                if i not in degenerate and any(j in unexplained for j, _ in deps[p])]
-        vague = [i for i in range(len(names))
-                 if i not in degenerate and i not in flat and not rel[i] <= opts.max_rel_se]
-        parts = []
-        if degenerate:
-            groups = [f"{lib.states[j]}' terms {', '.join(lib.term_names(j)[k] for k in sorted(t))}"
-                      for j, t in enumerate(flagged) if t]
-            parts.append(f"{', '.join(names[i] for i in degenerate)} not separable: collinear "
-                         f"library columns ({'; '.join(groups)})")
-        if flat:
-            rates = ", ".join(f"{lib.states[j]}'" for j in unexplained)
-            parts.append(f"{', '.join(names[i] for i in flat)} not determined by the data "
-                         f"(the law explains less than {opts.min_r2:.0%} of the variance of {rates})")
-        if vague:
-            parts.append(f"{', '.join(names[i] for i in vague)} not determined by the data "
-                         f"(standard error > {opts.max_rel_se:g} x value)")
-        if parts:
-            parts[-1] += "; the inputs or states do not vary enough within the application"
-        return sorted(degenerate + flat + vague), parts
+        return rel
 
     def _relaxation(self, raw, inputs, blocked, reasons):
         lib, sim = self.law.library, self.law.simulator
