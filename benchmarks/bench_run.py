@@ -163,6 +163,14 @@ def _verdicts(runs: dict, scaled: dict | None, scale: int) -> None:
         print(f"results (summary.json 'results') identical to the baseline's: {same}")
 
 
+def _cold_runs(parser, args) -> int:
+    """Number of cold runs: --cold, else --repeat; at least 1 (the warm runs use its cache)."""
+    n_cold = args.repeat if args.cold is None else args.cold
+    if n_cold < 1:
+        parser.error("--cold: at least 1 (the warm runs use the first cold run's cache)")
+    return n_cold
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3, help="runs of each kind (medians; default 3)")
@@ -175,9 +183,7 @@ def main() -> int:
     args = parser.parse_args()
     WORKERS[0] = args.workers
     print(f"start: {_load()}", flush=True)
-    n_cold = args.repeat if args.cold is None else args.cold
-    if n_cold < 1:
-        parser.error("--cold: at least 1 (the warm runs use the first cold run's cache)")
+    n_cold = _cold_runs(parser, args)
     impls = {"current": sys.executable}
     if args.baseline_python:
         impls["baseline"] = args.baseline_python
