@@ -89,3 +89,18 @@ def test_combination_with_the_band_is_an_interval_sum():
     assert s["combined_with_band"]["alpha"] == [0.0, 1.0]
     # identification alone: upper quantiles -0.025, 0.005, 0.055; lower -0.065, -0.035, 0.015
     assert s["p_stable"]["lo"] == pytest.approx(1 / 3) and s["p_stable"]["hi"] == pytest.approx(2 / 3)
+
+
+def test_draws_in_blocks_are_the_draws_of_one_call():
+    """The study draws posteriors a block of applications at a time (memory): the numbers
+    must not depend on the block size."""
+    rng = np.random.default_rng(5)
+    mean = rng.uniform(0.5, 2.0, (37, 4))
+    A = rng.normal(size=(37, 4, 4)) * 0.1
+    cov = A @ A.transpose(0, 2, 1)
+    whole = propagation.draw(mean, cov, 13, seed=(3, 1), log_mask=[True, False, True, False])
+    for rows in (1, 5, 36, 100):
+        blocks = list(propagation.draw_blocks(mean, cov, 13, seed=(3, 1), log_mask=[True, False, True, False],
+                                              rows=rows))
+        assert [start for start, _ in blocks] == list(range(0, 37, rows))
+        assert np.array_equal(np.concatenate([x for _, x in blocks]), whole)

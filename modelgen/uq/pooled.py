@@ -298,44 +298,59 @@ def draws_per_replicate(n_draws: int, n_replicates: int) -> int:
     return max(MIN_DRAWS_PER_REPLICATE, int(np.ceil(int(n_draws) / max(int(n_replicates), 1))))
 
 
-def _draw_parameters(ms, n_draws: int, seed, library):
-    """Posterior draws of the parameters (n, B, k, p) in tribometer units (NaN rows where no
-    posterior): ``k`` draws of the application's posterior under each of ``B`` population
-    replicates (B = 1, the fitted population, when the pooling has no replicates); the
-    draws outside the sign pattern of the population (n, B, k) bool; the applications with
-    a posterior (n,) bool."""
-    from . import propagation
+#: applications whose posterior draws are held at once (memory: about rows x B x k x p doubles)
+DRAW_BLOCK = 128
 
-    n, p = len(ms.records), len(ms.parameter_names)
-    has = np.array([r.posterior is not None and np.isfinite(v) for r, v in zip(ms.records, ms.nominal)])
-    recs = [r for r, h in zip(ms.records, has) if h]
-    B = min((len(r.posterior["replicates"]["mean"]) if "replicates" in r.posterior else 1) for r in recs) \
-        if recs else 1
-    k = draws_per_replicate(n_draws, B) if B > 1 else max(int(n_draws), 1)
-    out = np.full((n, B, k, p), np.nan)
-    if not has.any():
-        return out, np.zeros((n, B, k), dtype=bool), has
-    space = recs[0].posterior["space"]
-    if B > 1:
-        mean = np.concatenate([r.posterior["replicates"]["mean"][:B] for r in recs])       # (m B, d)
-        cov = np.concatenate([r.posterior["replicates"]["cov"][:B] for r in recs])
-    else:
-        mean = np.array([r.posterior["mean"] for r in recs])
-        cov = np.array([r.posterior["cov"] for r in recs])
-    if space == "coefficients":
-        z = propagation.draw(mean, cov, k, seed)
-        with np.errstate(all="ignore"):
-            X = coefficient_map(library)(z)
-    else:
-        positive = np.all(mean > 0, axis=0)
-        X = propagation.draw(mean, cov, k, seed, log_mask=positive)
-    out[has] = X.reshape(len(recs), B, k, p)
-    points = np.array([r.posterior["params"] for r in recs])
-    sign = np.sign(np.median(points, axis=0))
-    with np.errstate(invalid="ignore"):
-        outside = np.any(~np.isfinite(out) | (np.sign(out) != sign) & (sign != 0), axis=3)
-    outside[~has] = False
-    return out, outside, has
+
+class _PosteriorDraws:
+    """Seeded posterior draws of the parameters in tribometer units, in blocks of
+    applications: ``k`` draws of each application's posterior under each of ``B``
+    population replicates (B = 1, the fitted population, when the pooling has no
+    replicates). ``has`` (n,) bool: the applications with a posterior; ``blocks()`` yields
+    ``(indices (a,), X (a, B, k, p), outside (a, B, k))``, ``outside`` marking draws that
+    leave the sign pattern of the population. The numbers do not depend on the block size
+    (one random stream, consumed in application order)."""
+
+    def __init__(self, ms, n_draws: int, seed, library):
+        self.ms, self.seed, self.library = ms, seed, library
+        self.has = np.array([r.posterior is not None and np.isfinite(v) for r, v in zip(ms.records, ms.nominal)])
+        self.recs = [r for r, h in zip(ms.records, self.has) if h]
+        self.B = min((len(r.posterior["replicates"]["mean"]) if "replicates" in r.posterior else 1)
+                     for r in self.recs) if self.recs else 1
+        self.k = draws_per_replicate(n_draws, self.B) if self.B > 1 else max(int(n_draws), 1)
+        self.p = len(ms.parameter_names)
+        if self.recs:
+            points = np.array([r.posterior["params"] for r in self.recs])
+            self.sign = np.sign(np.median(points, axis=0))
+
+    def _moments(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.B > 1:
+            mean = np.concatenate([r.posterior["replicates"]["mean"][:self.B] for r in self.recs])   # (m B, d)
+            cov = np.concatenate([r.posterior["replicates"]["cov"][:self.B] for r in self.recs])
+        else:
+            mean = np.array([r.posterior["mean"] for r in self.recs])
+            cov = np.array([r.posterior["cov"] for r in self.recs])
+        return mean, cov
+
+    def blocks(self, rows: int = DRAW_BLOCK):
+        from . import propagation
+
+        if not self.recs:
+            return
+        mean, cov = self._moments()
+        coefficients = self.recs[0].posterior["space"] == "coefficients"
+        log_mask = None if coefficients else np.all(mean > 0, axis=0)
+        where = np.flatnonzero(self.has)
+        for start, x in propagation.draw_blocks(mean, cov, self.k, self.seed, log_mask, rows=rows * self.B):
+            if coefficients:
+                with np.errstate(all="ignore"):
+                    x = coefficient_map(self.library)(x)
+            a = x.shape[0] // self.B
+            X = x.reshape(a, self.B, self.k, self.p)
+            with np.errstate(invalid="ignore"):
+                outside = np.any(~np.isfinite(X) | (np.sign(X) != self.sign) & (self.sign != 0), axis=3)
+            first = start // self.B
+            yield where[first:first + a], X, outside
 
 
 def stability_probabilities(ms, s: np.ndarray, backend: str, seed, n_draws: int) -> tuple[dict, dict]:
@@ -353,19 +368,26 @@ def stability_probabilities(ms, s: np.ndarray, backend: str, seed, n_draws: int)
 
     usable = np.isfinite(ms.nominal)
     library = getattr(prepared_law(ms.source or ms.name), "library", None)
-    X, outside, has = _draw_parameters(ms, n_draws, seed, library)
+    draws = _PosteriorDraws(ms, n_draws, seed, library)
+    has = draws.has
     if not has.any():
         return {}, {}
-    n, B, k, p = X.shape
+    n, B, k = len(ms.records), draws.B, draws.k
     factors = _unit_factors(ms, np.where(np.isfinite(s), s, 1.0))
-    Xm = X * factors[:, None, None, :]
-    keep = has[:, None, None] & ~outside
-    values = np.full(outside.shape, np.nan)
-    if keep.any():
-        values[keep] = _max_real_model_units(ms, backend)(Xm[keep])
-    finite = np.isfinite(values)
-    with np.errstate(invalid="ignore"):
-        p_ib = np.where(finite.sum(axis=2) > 0, np.sum(finite & (values < 0), axis=2) / finite.sum(axis=2), np.nan)
+    max_real = _max_real_model_units(ms, backend)
+    p_ib = np.full((n, B), np.nan)
+    n_outside = n_invalid = 0
+    for idx, X, outside in draws.blocks():
+        keep = ~outside
+        values = np.full(outside.shape, np.nan)
+        if keep.any():
+            values[keep] = max_real((X * factors[idx][:, None, None, :])[keep])
+        finite = np.isfinite(values)
+        with np.errstate(invalid="ignore"):
+            p_ib[idx] = np.where(finite.sum(axis=2) > 0,
+                                 np.sum(finite & (values < 0), axis=2) / finite.sum(axis=2), np.nan)
+        n_outside += int(outside.sum())
+        n_invalid += int(np.sum(keep & ~finite))
     # an application without a posterior (no covariance) keeps its 0/1 verdict
     fixed = (ms.nominal < 0).astype(np.float64)
     none = ~np.isfinite(p_ib).any(axis=1)
@@ -389,8 +411,8 @@ def stability_probabilities(ms, s: np.ndarray, backend: str, seed, n_draws: int)
         "nominal": float(np.mean(ms.nominal[usable] < 0)) if usable.any() else nan,
         "borrowing_expected": float(np.nanmean(verdict[usable & borrowed])) if (usable & borrowed).any() else None,
         "n_applications": int(usable.sum()), "n_with_posterior": int((has & usable).sum()),
-        "n_draws": int(B * k), "n_population_replicates": int(B), "n_draws_outside": int(outside.sum()),
-        "n_invalid_draws": int(np.sum(keep & ~finite)),
+        "n_draws": int(B * k), "n_population_replicates": int(B), "n_draws_outside": n_outside,
+        "n_invalid_draws": n_invalid,
         "method": "mean over the usable applications of P(stable | data of the application): the share of "
                   f"stable draws of its posterior, {k} under each of {B} population replicates (applications "
                   "without a covariance: their 0/1 verdict); sd = sqrt(E_b[sum_i p_ib (1 - p_ib)] / n^2 + "

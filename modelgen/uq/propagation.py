@@ -145,19 +145,37 @@ def draw(mean, cov, n_draws: int = DEFAULT_DRAWS, seed=0, log_mask=None) -> np.n
     semi-definite by rounding is projected onto its non-negative eigenvalues. ``seed``: an
     int or a tuple of ints (e.g. the study's seed and the model's index).
     """
+    mean, _ = _check(mean, cov)
+    return np.concatenate([x for _, x in draw_blocks(mean, cov, n_draws, seed, log_mask, rows=max(len(mean), 1))]) \
+        if len(mean) else np.empty((0, int(n_draws), mean.shape[1]))
+
+
+def draw_blocks(mean, cov, n_draws: int = DEFAULT_DRAWS, seed=0, log_mask=None, rows: int = 256):
+    """The draws of :func:`draw` in blocks of ``rows`` applications: yields ``(start, x)``
+    with ``x`` (b, n_draws, p) the draws of applications ``start .. start + b``, the same
+    numbers as one :func:`draw` call (one random stream, consumed in order), so a caller
+    never holds all draws at once."""
     mean, cov = _check(mean, cov)
     n, p = mean.shape
     log_mask = np.zeros(p, dtype=bool) if log_mask is None else np.asarray(log_mask, dtype=bool)
-    as_log = log_mask[None, :] & (mean > 0)                                # (n, p)
+    words = [int(w) for w in np.atleast_1d(seed)]
+    rng = np.random.default_rng(np.random.SeedSequence(words + [0x1D]))
+    for start in range(0, n, max(int(rows), 1)):
+        stop = min(start + max(int(rows), 1), n)
+        yield start, _transform(mean[start:stop], cov[start:stop], rng.standard_normal((stop - start, int(n_draws), p)),
+                                log_mask)
+
+
+def _transform(mean: np.ndarray, cov: np.ndarray, z: np.ndarray, log_mask: np.ndarray) -> np.ndarray:
+    """Standard normal draws ``z`` (b, k, p) mapped to ``N(mean, cov)`` per application (log-normal
+    where ``log_mask`` and the mean is positive)."""
+    as_log = log_mask[None, :] & (mean > 0)                                # (b, p)
     centre = np.where(as_log, np.log(np.where(as_log, mean, 1.0)), mean)
     scale = np.where(as_log, np.where(as_log, mean, 1.0), 1.0)
     c = cov / scale[:, :, None] / scale[:, None, :]
     c = np.where(np.isfinite(c), c, 0.0)
     w, V = np.linalg.eigh(0.5 * (c + c.transpose(0, 2, 1)))
     L = V * np.sqrt(np.maximum(w, 0.0))[:, None, :]
-    words = [int(w) for w in np.atleast_1d(seed)]
-    rng = np.random.default_rng(np.random.SeedSequence(words + [0x1D]))
-    z = rng.standard_normal((n, int(n_draws), p))
     x = centre[:, None, :] + np.einsum("kij,ksj->ksi", L, z)
     return np.where(as_log[:, None, :], np.exp(np.where(as_log[:, None, :], x, 0.0)), x)
 
