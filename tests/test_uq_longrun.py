@@ -217,3 +217,18 @@ def test_models_differing_only_in_an_absent_components_memory_are_one_model():
     np.testing.assert_array_equal(got[pick], alone)
     direct = longrun.mean_indicator_variance(longrun.two_scale_acf(*grid.T, n), 0.3)
     np.testing.assert_array_equal(longrun._grid_variance(*grid.T, n, 0.3), direct)
+
+
+def test_a_short_record_with_a_wide_design_keeps_degrees_of_freedom():
+    """20 applications (the fewest the sequence model takes) and a design of 21 columns (as
+    the thermal history gives): the design is cut to its leading n / 4 columns instead of
+    fitting the record exactly (a rig export of 20 stops crashed here before)."""
+    rng = np.random.default_rng(4)
+    n = longrun.MIN_APPLICATIONS
+    design = rng.normal(size=(n, 21))
+    margins = 0.05 * rng.normal(size=n) - 0.01
+    fitted, resid, X = longrun._residual_model(margins, design)
+    assert X.shape == (n, 1 + n // longrun.APPLICATIONS_PER_DESIGN_COLUMN)
+    assert np.std(resid) > 0.5 * np.std(margins - margins.mean())      # not an exact fit
+    out = longrun.long_run(margins, design=design)
+    assert np.isfinite(out.std) and 0 < out.lo < out.hi < 1

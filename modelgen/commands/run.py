@@ -168,7 +168,8 @@ def _echo_results(summary: dict, out_dir, seconds: float) -> None:
         ci = r["sampling"]
         fit = r.get("adequacy", {})
         if not p.get("determined", True):
-            click.echo(f"{name}: P(stable) not determined ({r['n_applications']} applications usable, "
+            used = r["n_applications"]
+            click.echo(f"{name}: P(stable) not determined ({used} application{'' if used == 1 else 's'} usable, "
                        f"{r['n_failed']} excluded)")
         else:
             click.echo(f"{name}: P(stable) = {p['nominal']:.4f}  [{p['min']:.4f}, {p['max']:.4f}] (alpha = 0), "

@@ -444,9 +444,18 @@ def _thermal_history(work: np.ndarray, t0: np.ndarray, t1: np.ndarray) -> np.nda
     return np.column_stack(cols)
 
 
+#: applications per design column at least: a short record keeps only the design's leading
+#: columns (log force and speed first), so the residuals keep most of their degrees of freedom
+APPLICATIONS_PER_DESIGN_COLUMN = 4
+
+
 def _residual_model(z: np.ndarray, design: np.ndarray | None):
-    """OLS of the scores on the design (with a constant); returns (fitted (n,), residuals (n,), X)."""
+    """OLS of the scores on the design (with a constant; at most n / 4 of the design's leading
+    columns); returns (fitted (n,), residuals (n,), X)."""
     n = z.size
+    columns = n // APPLICATIONS_PER_DESIGN_COLUMN
+    if design is not None and design.ndim == 2:
+        design = design[:, :columns]
     X = np.ones((n, 1)) if design is None or design.size == 0 else np.column_stack([np.ones(n), design])
     beta, *_ = np.linalg.lstsq(X, z, rcond=None)
     fitted = X @ beta
@@ -456,7 +465,9 @@ def _residual_model(z: np.ndarray, design: np.ndarray | None):
 def _full_rank(X: np.ndarray) -> np.ndarray:
     """The columns of X that are not linear combinations of earlier ones (pivot-free QR)."""
     r = np.abs(np.linalg.qr(X, mode="r").diagonal())
-    return X[:, r > 1e-9 * max(float(r.max()), 1e-300)]
+    keep = np.zeros(X.shape[1], dtype=bool)           # beyond the number of rows: dependent
+    keep[:r.size] = r > 1e-9 * max(float(r.max()), 1e-300)
+    return X[:, keep]
 
 
 def _score_of(sample: np.ndarray, values: np.ndarray) -> np.ndarray:
