@@ -174,8 +174,7 @@ def _echo_results(summary: dict, out_dir, seconds: float) -> None:
         else:
             click.echo(f"{name}: P(stable) = {p['nominal']:.4f}  [{p['min']:.4f}, {p['max']:.4f}] (alpha = 0), "
                        f"{100 * ci['level']:.0f} % CI {ci['lo']:.4f}..{ci['hi']:.4f} "
-                       f"({ci['from']}; bootstrap block {r['bootstrap']['block_length']:g}, sequence-model "
-                       f"memory {ci['model']['memory']:.3g}), "
+                       f"({ci['from']}; bootstrap block {r['bootstrap']['block_length']:g}, {_sequence_note(ci)}), "
                        f"{r['n_applications']} applications, {r['n_failed']} excluded")
         given_data = r.get("pooling", {}).get("p_stable")
         if given_data and given_data.get("expected") is not None and "lo" in given_data:
@@ -189,6 +188,14 @@ def _echo_results(summary: dict, out_dir, seconds: float) -> None:
         click.echo("data: the built-in synthetic procedure (demonstration numbers, not a measurement; "
                    "give yours with --data)")
     click.echo(f"report: {out_dir}/report.html  ({seconds:.1f} s)")
+
+
+def _sequence_note(ci: dict) -> str:
+    """The sequence model's memory, or why it gave no interval."""
+    model = ci.get("model") or {}
+    if model.get("available") and model.get("memory") is not None:
+        return f"sequence-model memory {model['memory']:.3g}"
+    return f"no sequence model: {model.get('reason') or 'not available'}"
 
 
 def _fe_options(assignments, ranges, solver, checks, points):
