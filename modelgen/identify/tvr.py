@@ -126,6 +126,18 @@ class TVRInfo:
 
 def _check(signal, dt, alpha, weights=None) -> tuple[np.ndarray, np.ndarray | None]:
     """Validated float64 signal (n,) and weights (n,) or None (all one); NaN where w = 0 -> 0."""
+    f = _check_signal(signal)
+    if weights is None:
+        w = None
+        _check_finite(f)
+    else:
+        f, w = _check_weights(f, weights)
+    _check_steps(dt, alpha)
+    return f, w
+
+
+def _check_signal(signal) -> np.ndarray:
+    """The signal as float64 (n,): 1-D with at least 3 samples."""
     from modelgen.errors import UserError
 
     f = np.asarray(signal, dtype=np.float64)
@@ -133,28 +145,43 @@ def _check(signal, dt, alpha, weights=None) -> tuple[np.ndarray, np.ndarray | No
         raise UserError(f"signal must be 1-D, got shape {f.shape}")
     if f.size < 3:
         raise UserError(f"signal needs at least 3 samples, got {f.size}")
-    w = None
-    if weights is not None:
-        w = np.asarray(weights, dtype=np.float64)
-        if w.shape != f.shape:
-            raise UserError(f"weights must have the shape of the signal {f.shape}, got {w.shape}")
-        if not np.all(np.isfinite(w) & (w >= 0)):
-            raise UserError("weights must be finite and >= 0")
-        if np.count_nonzero(w) < 3:
-            raise UserError(f"signal needs at least 3 samples with a positive weight, got {np.count_nonzero(w)}")
-        if not np.all(np.isfinite(f[w > 0])):
-            raise UserError("signal contains NaN or infinite values where the weight is positive")
-        if np.all(w == 1.0):
-            w = None
-        else:
-            f = np.where(w > 0, f, 0.0)
-    elif not np.all(np.isfinite(f)):
+    return f
+
+
+def _check_finite(f: np.ndarray) -> None:
+    """Unweighted signal: every sample must be finite."""
+    from modelgen.errors import UserError
+
+    if not np.all(np.isfinite(f)):
         raise UserError("signal contains NaN or infinite values (give them weight zero)")
+
+
+def _check_weights(f: np.ndarray, weights) -> tuple[np.ndarray, np.ndarray | None]:
+    """(signal, weights) with weights validated; all-one weights -> None, zero-weight samples -> 0."""
+    from modelgen.errors import UserError
+
+    w = np.asarray(weights, dtype=np.float64)
+    if w.shape != f.shape:
+        raise UserError(f"weights must have the shape of the signal {f.shape}, got {w.shape}")
+    if not np.all(np.isfinite(w) & (w >= 0)):
+        raise UserError("weights must be finite and >= 0")
+    if np.count_nonzero(w) < 3:
+        raise UserError(f"signal needs at least 3 samples with a positive weight, got {np.count_nonzero(w)}")
+    if not np.all(np.isfinite(f[w > 0])):
+        raise UserError("signal contains NaN or infinite values where the weight is positive")
+    if np.all(w == 1.0):
+        return f, None
+    return np.where(w > 0, f, 0.0), w
+
+
+def _check_steps(dt, alpha) -> None:
+    """The sample spacing dt and the regularisation weight alpha must be positive and finite."""
+    from modelgen.errors import UserError
+
     if not (np.isfinite(dt) and dt > 0):
         raise UserError(f"dt must be a positive number of seconds, got {dt!r}")
     if not (np.isfinite(alpha) and alpha > 0):
         raise UserError(f"alpha must be positive (units s^2), got {alpha!r}")
-    return f, w
 
 
 def _normalisation(f: np.ndarray, w: np.ndarray | None) -> tuple[float, float]:

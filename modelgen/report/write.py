@@ -154,13 +154,31 @@ def build_figures(result, pool: FigurePool | None = None) -> list[FigureItem]:
 
 def _figure_items(result) -> list[FigureItem]:
     """The figures of :func:`build_figures` with a :class:`_Drawing` in place of each PNG."""
-    items: list[FigureItem] = []
     models = result.models
+    items = [_mean_cof_item(result)]
+    items += _cdf_items(models)
+    items += _parameter_items(models)
+    items += _map_items(models)
+    items += _bias_items(models, result.example)
+    if len(models) > 1:
+        items += _comparison_items(models, result.example)
+    items += _similarity_figures(models)
+    items += _sampling_items(models)
+    return items
+
+
+def _mean_cof_item(result) -> FigureItem:
+    """The histogram of the mean COF per application (the Coulomb law's study input)."""
     n_used = int(np.isfinite(result.mean_cof).sum())
-    items.append(FigureItem(
+    return FigureItem(
         "mean_cof_histogram.png", "Mean coefficient of friction per application (paper Fig. 8a)",
         f"Histogram of the mean measured COF of each of the {n_used} applications: the Coulomb law's "
-        "parameter and the aleatory input of its study.", _Drawing(F.mean_cof_histogram, result.mean_cof)))
+        "parameter and the aleatory input of its study.", _Drawing(F.mean_cof_histogram, result.mean_cof))
+
+
+def _cdf_items(models: dict) -> list[FigureItem]:
+    """Per model: the nominal and bounding CDFs of max Re with P(stable) in the caption."""
+    items: list[FigureItem] = []
     for name, ms in models.items():
         p = ms.summary["p_stable"]
         items.append(FigureItem(
@@ -171,6 +189,12 @@ def _figure_items(result) -> list[FigureItem]:
                f"[{p['min']:.3f}, {p['max']:.3f}]." if p.get("determined", True) else
                f"P(stable) is not determined: {ms.summary['adequacy']['sentence']}"),
             _Drawing(F.stability_cdfs, f"{ms.label} friction model", ms.nominal, ms.lower, ms.upper, p)))
+    return items
+
+
+def _parameter_items(models: dict) -> list[FigureItem]:
+    """Per model with identified parameters: their histograms."""
+    items: list[FigureItem] = []
     for name, ms in models.items():
         if "similarity" in ms.summary or ms.summary.get("friction_law_states"):
             items.append(FigureItem(
@@ -178,10 +202,21 @@ def _figure_items(result) -> list[FigureItem]:
                 "Histograms of the friction-law parameters identified per application, in model units "
                 "(the aleatory input of the study).",
                 _Drawing(F.parameter_histograms, f"{ms.label} law parameters", ms.params_model, ms.units)))
+    return items
+
+
+def _map_items(models: dict) -> list[FigureItem]:
+    """Per model with an FE stability map: its figure."""
+    items: list[FigureItem] = []
     for name, ms in models.items():
         if ms.fe is not None and ms.fe.map is not None:
             items.append(_map_item(name, ms))
-    ex = result.example
+    return items
+
+
+def _bias_items(models: dict, ex: dict) -> list[FigureItem]:
+    """Per model with bias terms in the example application: their trace and histogram."""
+    items: list[FigureItem] = []
     for name, ms in models.items():
         b = ex.get("biases", {}).get(name)
         if b:
@@ -192,25 +227,35 @@ def _figure_items(result) -> list[FigureItem]:
                 "The range of the bias is the application's model-error band.",
                 _Drawing(F.bias_terms, f"{ms.label}, application #{ex['application']}", _time_of(ex, name), b,
                              _units(ms))))
-    if len(models) > 1:
+    return items
+
+
+def _comparison_items(models: dict, ex: dict) -> list[FigureItem]:
+    """The figures comparing two or more friction models (nominal, COF bias, bands)."""
+    items: list[FigureItem] = []
+    items.append(FigureItem(
+        "comparison_nominal.png", "Nominal max Re(λ) of the friction models (paper Fig. 15)",
+        "Histograms and CDFs of the nominal max Re: the aleatory part of the uncertainty per model.",
+        _Drawing(F.nominal_comparison, {ms.label: ms.nominal for ms in models.values()})))
+    mu_bias = {models[n].label: b["mu"] for n, b in ex.get("biases", {}).items() if "mu" in b}
+    if len(mu_bias) > 1:
         items.append(FigureItem(
-            "comparison_nominal.png", "Nominal max Re(λ) of the friction models (paper Fig. 15)",
-            "Histograms and CDFs of the nominal max Re: the aleatory part of the uncertainty per model.",
-            _Drawing(F.nominal_comparison, {ms.label: ms.nominal for ms in models.values()})))
-        mu_bias = {models[n].label: b["mu"] for n, b in ex.get("biases", {}).items() if "mu" in b}
-        if len(mu_bias) > 1:
-            items.append(FigureItem(
-                "comparison_bias.png", f"COF bias of application #{ex['application']} (paper Fig. 16)",
-                "The constant Coulomb COF cannot follow the time dependence of the measured COF; a law "
-                "with friction dynamics leaves a smaller, even bias and so a narrower band.",
-                _Drawing(F.bias_comparison, f"application #{ex['application']}",
-                                  {models[n].label: _time_of(ex, n) for n in ex.get("biases", {})}, mu_bias)))
-        items.append(FigureItem(
-            "comparison_bands.png", "Polymorphic uncertainty of the friction models (paper Fig. 17)",
-            "Nominal and bounding CDFs of each model in one plot: the gap between a model's dashed curves "
-            "at max Re = 0 is its model-error interval of P(stable).",
-            _Drawing(F.band_comparison, {ms.label: (ms.nominal, ms.lower, ms.upper) for ms in models.values()})))
-    items += _similarity_figures(models)
+            "comparison_bias.png", f"COF bias of application #{ex['application']} (paper Fig. 16)",
+            "The constant Coulomb COF cannot follow the time dependence of the measured COF; a law "
+            "with friction dynamics leaves a smaller, even bias and so a narrower band.",
+            _Drawing(F.bias_comparison, f"application #{ex['application']}",
+                              {models[n].label: _time_of(ex, n) for n in ex.get("biases", {})}, mu_bias)))
+    items.append(FigureItem(
+        "comparison_bands.png", "Polymorphic uncertainty of the friction models (paper Fig. 17)",
+        "Nominal and bounding CDFs of each model in one plot: the gap between a model's dashed curves "
+        "at max Re = 0 is its model-error interval of P(stable).",
+        _Drawing(F.band_comparison, {ms.label: (ms.nominal, ms.lower, ms.upper) for ms in models.values()})))
+    return items
+
+
+def _sampling_items(models: dict) -> list[FigureItem]:
+    """P(stable) as a fuzzy number and its sampling standard error against the block length."""
+    items: list[FigureItem] = []
     fz = {}
     for ms in models.values():
         s = ms.summary

@@ -853,36 +853,50 @@ def _choose_branch(solutions, defaults, conditions, to_eq, equations, spec, coor
         return 0, ""
     scored = []
     for index, solution in enumerate(solutions):
-        values = {}
-        ok = True
-        for unknown, expr in solution.items():
-            try:
-                value = complex(sp.N(expr.subs(defaults)))
-            except (TypeError, ValueError, ZeroDivisionError):
-                value = complex(float("nan"))
-            if not (math.isfinite(value.real) and abs(value.imag) <= 1e-12 * max(1.0, abs(value.real))):
-                ok = False
-            values[unknown] = value.real
-        if not ok:
-            continue
-        at = {**defaults, **values}
-        scale = 1.0 + max(abs(v) for v in at.values())
-        if any(abs(complex(sp.N(eq.subs(at)))) > 1e-9 * scale for eq in equations):
-            continue
-        if any(float(cond.subs(defaults).subs({to_eq[u]: v for u, v in values.items()})) <= 0
-               for _, cond in conditions):
+        values = _real_values(solution, defaults)
+        if values is None or not _branch_valid(values, defaults, conditions, to_eq, equations):
             continue
         scored.append((sum(values[c] ** 2 for c in coords), index))
     if not scored:
         raise ModelFileError(f"none of the {len(solutions)} steady-state branches satisfies the validity "
                              "conditions at the default parameters", source=str(spec.path))
     scored.sort()
+    return scored[0][1], _branch_why(len(solutions), conditions, len(scored))
+
+
+def _real_values(solution: dict, defaults: dict) -> dict | None:
+    """The solution's unknowns at the default parameters as floats; None if any is not real and finite."""
+    values = {}
+    ok = True
+    for unknown, expr in solution.items():
+        try:
+            value = complex(sp.N(expr.subs(defaults)))
+        except (TypeError, ValueError, ZeroDivisionError):
+            value = complex(float("nan"))
+        if not (math.isfinite(value.real) and abs(value.imag) <= 1e-12 * max(1.0, abs(value.real))):
+            ok = False
+        values[unknown] = value.real
+    return values if ok else None
+
+
+def _branch_valid(values: dict, defaults: dict, conditions, to_eq: dict, equations) -> bool:
+    """Whether a branch's values at the defaults solve the equations and meet every validity condition."""
+    at = {**defaults, **values}
+    scale = 1.0 + max(abs(v) for v in at.values())
+    if any(abs(complex(sp.N(eq.subs(at)))) > 1e-9 * scale for eq in equations):
+        return False
+    return not any(float(cond.subs(defaults).subs({to_eq[u]: v for u, v in values.items()})) <= 0
+                   for _, cond in conditions)
+
+
+def _branch_why(n_solutions: int, conditions, n_valid: int) -> str:
+    """The sentence saying how the branch was chosen among ``n_solutions`` roots."""
     reasons = "; ".join(reason for reason, _ in conditions)
-    why = (f"{len(solutions)} roots; the branch used is the one that is real and valid at the default "
+    why = (f"{n_solutions} roots; the branch used is the one that is real and valid at the default "
            f"parameters (excluded: {reasons})")
-    if len(scored) > 1:
+    if n_valid > 1:
         why += "; several are valid there: the one closest to the unloaded position is used"
-    return scored[0][1], why
+    return why
 
 
 def _frictionless(mech, mech_expr, contact, positive, back, placeholder, at_rest, to_eq) -> sp.Matrix:

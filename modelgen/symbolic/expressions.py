@@ -115,6 +115,20 @@ def _precheck(text: str, source: str, key: str) -> None:
     if len(text) > MAX_LENGTH:
         raise ModelFileError(f"key {key!r}: expression longer than {MAX_LENGTH} characters ({len(text)})",
                              source=source)
+    counts = _token_counts(text)
+    if counts is None:
+        return  # ast.parse gives the precise syntax error
+    operands, operators, deepest = counts
+    if operands > MAX_OPERANDS or operators > 2 * MAX_OPERANDS:
+        raise ModelFileError(f"key {key!r}: expression has more than {MAX_OPERANDS} terms "
+                             f"({operands} numbers and names) (expression {_shorten(text)!r})", source=source)
+    if deepest > MAX_DEPTH:
+        raise ModelFileError(f"key {key!r}: expression nested more than {MAX_DEPTH} levels deep "
+                             f"(expression {_shorten(text)!r})", source=source)
+
+
+def _token_counts(text: str) -> tuple[int, int, int] | None:
+    """(operands, operators, deepest bracket nesting) of ``text``'s tokens; None if it does not tokenize."""
     operands = operators = depth = deepest = 0
     try:
         for token in tokenize.generate_tokens(io.StringIO(text).readline):
@@ -129,13 +143,8 @@ def _precheck(text: str, source: str, key: str) -> None:
                 elif token.string in _OPERATOR_TOKENS:
                     operators += 1
     except (tokenize.TokenError, SyntaxError):
-        return  # ast.parse gives the precise syntax error
-    if operands > MAX_OPERANDS or operators > 2 * MAX_OPERANDS:
-        raise ModelFileError(f"key {key!r}: expression has more than {MAX_OPERANDS} terms "
-                             f"({operands} numbers and names) (expression {_shorten(text)!r})", source=source)
-    if deepest > MAX_DEPTH:
-        raise ModelFileError(f"key {key!r}: expression nested more than {MAX_DEPTH} levels deep "
-                             f"(expression {_shorten(text)!r})", source=source)
+        return None
+    return operands, operators, deepest
 
 
 def _syntax(text, source: str, key: str) -> tuple[ast.AST, str]:

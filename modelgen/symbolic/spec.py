@@ -733,6 +733,7 @@ def _exponent(file: ModelFile, value, where: str) -> float:
 
 
 def _fit(file: ModelFile, law: LawSpec) -> FitSpec:
+    """``[fit]``: fixed and shared parameters, bounds, strategy, initial states and measured ranges."""
     table = file.table("fit")
     if not table:
         return FitSpec()
@@ -743,8 +744,20 @@ def _fit(file: ModelFile, law: LawSpec) -> FitSpec:
     both = sorted(set(fixed) & set(shared))
     if both:
         raise file.fail("fit.shared", f"parameter {both[0]!r} is also in fit.fixed")
+    bounds = _fit_bounds(file, law)
+    strategy = file.text(table, "strategy", "fit", required=False, default="auto")
+    if strategy not in FIT_STRATEGIES:
+        raise file.fail("fit.strategy", f"unknown strategy {strategy!r} (choose from {', '.join(FIT_STRATEGIES)})")
+    initial = _initial_states(file, law)
+    ranges = _ranges(file, law)
+    _check_fixed_coefficient(file, law, fixed, ranges)
+    return FitSpec(fixed, shared, bounds, strategy, initial, ranges)
+
+
+def _fit_bounds(file: ModelFile, law: LawSpec) -> dict[str, tuple[float, float]]:
+    """``[fit] bounds``: parameter -> [lo, hi] holding its default and keeping its declared sign."""
     bounds = {}
-    for pname, value, where in file.parameter_entries("fit.bounds", params):
+    for pname, value, where in file.parameter_entries("fit.bounds", list(law.parameters)):
         lo, hi = file.interval(value, where)
         if not lo <= law.parameters[pname].default <= hi:
             raise file.fail(where, f"the default {law.parameters[pname].default:g} lies outside [{lo:g}, {hi:g}]")
@@ -753,9 +766,11 @@ def _fit(file: ModelFile, law: LawSpec) -> FitSpec:
             raise file.fail(where, f"bounds [{lo:g}, {hi:g}] leave the declared sign "
                                    f"({'positive' if sign > 0 else 'negative'}) of {pname!r}")
         bounds[pname] = (lo, hi)
-    strategy = file.text(table, "strategy", "fit", required=False, default="auto")
-    if strategy not in FIT_STRATEGIES:
-        raise file.fail("fit.strategy", f"unknown strategy {strategy!r} (choose from {', '.join(FIT_STRATEGIES)})")
+    return bounds
+
+
+def _initial_states(file: ModelFile, law: LawSpec) -> dict[str, str]:
+    """``[fit] initial_state``: state -> one of :data:`INITIAL_STATES`."""
     initial = {}
     states = [s.name for s in law.states]
     for sname, mode in file.table("fit.initial_state").items():
@@ -765,14 +780,17 @@ def _fit(file: ModelFile, law: LawSpec) -> FitSpec:
         if mode not in INITIAL_STATES:
             raise file.fail(where, f"expected one of {', '.join(INITIAL_STATES)}, got {mode!r}")
         initial[sname] = mode
-    ranges = _ranges(file, law)
+    return initial
+
+
+def _check_fixed_coefficient(file: ModelFile, law: LawSpec, fixed, ranges: dict) -> None:
+    """A coefficient held fixed must have its default inside the coefficient's measured range."""
     symbol = law.coefficient_symbol
     if symbol in fixed and symbol in law.parameters:
         lo, hi = ranges.get(COEFFICIENT_KEY, COEFFICIENT_RANGE)
         if not lo <= law.parameters[symbol].default <= hi:
             raise file.fail("fit.fixed", f"the coefficient {symbol!r} is held at its default "
                                          f"{law.parameters[symbol].default:g}, outside its range [{lo:g}, {hi:g}]")
-    return FitSpec(fixed, shared, bounds, strategy, initial, ranges)
 
 
 def _ranges(file: ModelFile, law: LawSpec) -> dict[str, tuple[float, float]]:
