@@ -455,23 +455,37 @@ def _parameters(file: ModelFile, law: LawSpec, given: dict | None, scatter: floa
 def _wiring(file: ModelFile, law: LawSpec, inputs_table: dict):
     """(inputs, temperature_state, extra_columns): how the law meets the measured columns."""
     law_file = ModelFile(law.path, law.document)
-    state_names = [s.name for s in law.states]
     file.unknown_keys(inputs_table, set(law.inputs), "inputs")
-    inputs = {}
-    for name in law.inputs:
-        if name in inputs_table:
-            column = file.text(inputs_table, name, "inputs")
-            where, src = f"inputs.{name}", file
-        else:
-            column = law.measured.get(name)
-            where, src = f"measured.{name}", law_file
-            if column is None:
-                raise file.fail(f"inputs.{name}", f"law input {name!r} has no column: map it in the law's "
-                                                  f"[measured] table or here ({', '.join(INPUT_COLUMNS)})")
-        if column not in INPUT_COLUMNS:
-            raise src.fail(where, f"law input {name!r} is the column {column!r}; the generator drives inputs "
-                                  f"from {', '.join(INPUT_COLUMNS)} (map it in the procedure's [inputs] table)")
-        inputs[name] = column
+    inputs = {name: _input_column(file, law_file, law, inputs_table, name) for name in law.inputs}
+    temperature_state, extra = _state_columns(law_file, law)
+    if temperature_state is not None and "temperature" in inputs.values():
+        raise law_file.fail(f"measured.{temperature_state}", "the temperature column is both a state and an "
+                                                             "input of the law")
+    return inputs, temperature_state, extra
+
+
+def _input_column(file: ModelFile, law_file: ModelFile, law: LawSpec, inputs_table: dict, name: str) -> str:
+    """The input column that drives law input ``name``: the procedure's [inputs] entry, else
+    the law's [measured] one; it must be one of :data:`INPUT_COLUMNS`."""
+    if name in inputs_table:
+        column = file.text(inputs_table, name, "inputs")
+        where, src = f"inputs.{name}", file
+    else:
+        column = law.measured.get(name)
+        where, src = f"measured.{name}", law_file
+        if column is None:
+            raise file.fail(f"inputs.{name}", f"law input {name!r} has no column: map it in the law's "
+                                              f"[measured] table or here ({', '.join(INPUT_COLUMNS)})")
+    if column not in INPUT_COLUMNS:
+        raise src.fail(where, f"law input {name!r} is the column {column!r}; the generator drives inputs "
+                              f"from {', '.join(INPUT_COLUMNS)} (map it in the procedure's [inputs] table)")
+    return column
+
+
+def _state_columns(law_file: ModelFile, law: LawSpec):
+    """(temperature_state, extra_columns): the law's measured states (the mu column must be
+    the coefficient; input, time and application columns cannot be states)."""
+    state_names = [s.name for s in law.states]
     temperature_state, extra = None, {}
     for symbol, column in law.measured.items():
         if symbol not in state_names:
@@ -487,10 +501,7 @@ def _wiring(file: ModelFile, law: LawSpec, inputs_table: dict):
             raise law_file.fail(f"measured.{symbol}", f"state {symbol!r} cannot be the {column!r} column")
         else:
             extra[symbol] = column
-    if temperature_state is not None and "temperature" in inputs.values():
-        raise law_file.fail(f"measured.{temperature_state}", "the temperature column is both a state and an "
-                                                             "input of the law")
-    return inputs, temperature_state, extra
+    return temperature_state, extra
 
 
 def _initial(file: ModelFile, law: LawSpec, table: dict) -> dict[str, float]:
