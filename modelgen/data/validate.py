@@ -327,6 +327,18 @@ def _phase(prep: Preparation, force: np.ndarray, opts: ReadOptions) -> Phase | s
     return loaded_phase(force, opts.contact, opts.contact_hold)
 
 
+def _missing_mask(prep: Preparation, analysed: dict) -> np.ndarray:
+    """Per analysed sample: True where a held signal is missing (non-finite or flagged)."""
+    missing = np.zeros(analysed["time"].size, dtype=bool)
+    for name in VALUES:
+        if name in prep.absent:
+            continue
+        missing |= ~np.isfinite(analysed[name])
+        if name in prep.flagged:
+            missing[prep.flagged[name]] = True
+    return missing
+
+
 def prepare_application(arrays: dict, first_row: int, options: ReadOptions | None = None,
                         absent=()) -> Preparation:
     """Decide what of one application is analysed.
@@ -371,13 +383,7 @@ def prepare_application(arrays: dict, first_row: int, options: ReadOptions | Non
     problems = _missing_values(prep, analysed, rows, opts)
     if problems:
         return prep.fail(problems)
-    missing = np.zeros(analysed["time"].size, dtype=bool)
-    for name in VALUES:
-        if name in prep.absent:
-            continue
-        missing |= ~np.isfinite(analysed[name])
-        if name in prep.flagged:
-            missing[prep.flagged[name]] = True
+    missing = _missing_mask(prep, analysed)
     prep.n_bridged = int(missing.sum())
     problem = _gap_problem(prep, analysed, missing, rows, frame.h, opts.max_gap)
     if problem:
