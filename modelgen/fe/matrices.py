@@ -209,19 +209,9 @@ def _mat_variables(path: Path) -> list[str]:
 
 
 def _checked(value, fail, what: str) -> sp.csr_matrix:
-    if sp.issparse(value):
-        if value.dtype.kind not in "biufc":
-            raise fail(f"{what} is not numeric (type {value.dtype})")
-        matrix = sp.csr_matrix(value.astype(_native(value.dtype)))
-    else:
-        array = np.asarray(value)
-        if array.dtype == object or array.dtype.kind not in "biufc":
-            raise fail(f"{what} is not a numeric array (type {array.dtype})")
-        if array.ndim == 1:
-            array = array.reshape(1, -1)
-        if array.ndim != 2:
-            raise fail(f"{what} has {array.ndim} dimensions (expected a 2-D matrix)")
-        matrix = sp.csr_matrix(np.asarray(array, dtype=_native(array.dtype)))
+    """``value`` as a real, finite, non-empty float64 CSR matrix (sorted, no stored zeros);
+    else ``fail(message)`` is raised."""
+    matrix = _as_csr(value, fail, what)
     if matrix.dtype.kind not in "biufc":
         raise fail(f"{what} is not numeric (type {matrix.dtype})")
     if matrix.dtype.kind == "c":
@@ -231,6 +221,30 @@ def _checked(value, fail, what: str) -> sp.csr_matrix:
     matrix = matrix.astype(np.float64)
     if matrix.shape[0] == 0 or matrix.shape[1] == 0:
         raise fail(f"{what} is empty (shape {matrix.shape})")
+    _require_finite_entries(matrix, fail, what)
+    matrix.eliminate_zeros()
+    matrix.sort_indices()
+    return matrix
+
+
+def _as_csr(value, fail, what: str) -> sp.csr_matrix:
+    """A sparse or dense numeric ``value`` as CSR in its native dtype (a 1-D array is one row)."""
+    if sp.issparse(value):
+        if value.dtype.kind not in "biufc":
+            raise fail(f"{what} is not numeric (type {value.dtype})")
+        return sp.csr_matrix(value.astype(_native(value.dtype)))
+    array = np.asarray(value)
+    if array.dtype == object or array.dtype.kind not in "biufc":
+        raise fail(f"{what} is not a numeric array (type {array.dtype})")
+    if array.ndim == 1:
+        array = array.reshape(1, -1)
+    if array.ndim != 2:
+        raise fail(f"{what} has {array.ndim} dimensions (expected a 2-D matrix)")
+    return sp.csr_matrix(np.asarray(array, dtype=_native(array.dtype)))
+
+
+def _require_finite_entries(matrix: sp.csr_matrix, fail, what: str) -> None:
+    """Raise ``fail`` naming the count and first (1-based row, column) of non-finite entries."""
     bad = ~np.isfinite(matrix.data)
     if bad.any():
         rows = np.repeat(np.arange(matrix.shape[0]), np.diff(matrix.indptr))
@@ -238,9 +252,6 @@ def _checked(value, fail, what: str) -> sp.csr_matrix:
         kind = "NaN" if np.isnan(matrix.data[first]) else "infinite"
         raise fail(f"{what} has {int(bad.sum())} non-finite entries (first: {kind} at row {rows[first] + 1}, "
                    f"column {matrix.indices[first] + 1})")
-    matrix.eliminate_zeros()
-    matrix.sort_indices()
-    return matrix
 
 
 def _native(dtype: np.dtype) -> type:
