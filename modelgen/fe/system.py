@@ -358,20 +358,32 @@ class _TermChecks:
             out[j] = (f"{where}: the coefficient of {matrix!r} ({self.texts[k]}) is {_value(coefficients[k, j])} at "
                       f"{self.at(pm, mu, j, self.uses[k])}")
         for key in ("M", "D", "K"):
-            terms = np.array([where == f"assembly.{key}" for where, _ in self.system.term_names])
-            if not terms.any():
+            self._overflow(out, pm, mu, coefficients, finite, reach, key)
+        self._singular(out, pm, mu, coefficients)
+        return out
+
+    def _overflow(self, out: list[str], pm: np.ndarray, mu: np.ndarray, coefficients: np.ndarray,
+                  finite: np.ndarray, reach: np.ndarray, key: str) -> None:
+        """Fill ``out[j]`` (where still "") for sets whose assembled ``key`` matrix may exceed
+        :data:`ENTRY_LIMIT`, naming the largest term."""
+        terms = np.array([where == f"assembly.{key}" for where, _ in self.system.term_names])
+        if not terms.any():
+            return
+        with np.errstate(all="ignore"):
+            bound = reach[terms].sum(axis=0)
+        for j in np.flatnonzero(finite.all(axis=0) & ~(bound <= ENTRY_LIMIT)):
+            if out[j]:
                 continue
-            with np.errstate(all="ignore"):
-                bound = reach[terms].sum(axis=0)
-            for j in np.flatnonzero(finite.all(axis=0) & ~(bound <= ENTRY_LIMIT)):
-                if out[j]:
-                    continue
-                k = int(np.flatnonzero(terms)[np.argmax(reach[terms, j])])
-                where, matrix = self.system.term_names[k]
-                out[j] = (f"{where}: overflow: the term {self.texts[k]}*{matrix} reaches "
-                          f"{reach[k, j]:.3g} (coefficient {coefficients[k, j]:.3g} x max|{matrix}| "
-                          f"{self.scale[k]:.3g}) at {self.at(pm, mu, j, self.uses[k])}, beyond {ENTRY_LIMIT:g} "
-                          "(the eigenvalue analysis would overflow)")
+            k = int(np.flatnonzero(terms)[np.argmax(reach[terms, j])])
+            where, matrix = self.system.term_names[k]
+            out[j] = (f"{where}: overflow: the term {self.texts[k]}*{matrix} reaches "
+                      f"{reach[k, j]:.3g} (coefficient {coefficients[k, j]:.3g} x max|{matrix}| "
+                      f"{self.scale[k]:.3g}) at {self.at(pm, mu, j, self.uses[k])}, beyond {ENTRY_LIMIT:g} "
+                      "(the eigenvalue analysis would overflow)")
+
+    def _singular(self, out: list[str], pm: np.ndarray, mu: np.ndarray, coefficients: np.ndarray) -> None:
+        """Fill ``out[j]`` (where still "") for sets whose nonzero terms leave a DOF unconnected
+        (one check per pattern of nonzero coefficients)."""
         patterns = {}
         for j in range(pm.shape[1]):
             if out[j]:
@@ -382,7 +394,6 @@ class _TermChecks:
                 patterns[key] = self.unconnected(active)
             if patterns[key]:
                 out[j] = f"{patterns[key]} in M, D and K at {self.at(pm, mu, j)} (P(sigma) is singular)"
-        return out
 
 
 def expressions_text(expr) -> str:
