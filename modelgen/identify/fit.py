@@ -64,18 +64,30 @@ def choose_strategy(law: PreparedLaw, options: FitOptions) -> str:
                         "(nothing to differentiate or simulate); it is fitted by 'algebraic' (or give auto)",
                         source=where)
     if requested == "equation-error":
-        if unmeasured:
-            raise UserError(f"key 'fit.strategy': equation error needs every state measured; "
-                            f"{', '.join(unmeasured)} has no [measured] column", source=where)
-        if law.library is None:
-            raise UserError(f"key 'fit.strategy': equation error is not possible: {law.library_error}", source=where)
-        held = [*law.fixed, *law.shared]
-        if held:
-            raise UserError(f"key 'fit.strategy': equation error fits every parameter per application, but "
-                            f"{', '.join(held)} is [fit] fixed or shared; give output-error or auto", source=where)
+        _require_equation_error(law, unmeasured, where)
         return requested
     if requested != "auto":
         return requested
+    return _auto_strategy(law, unmeasured)
+
+
+def _require_equation_error(law: PreparedLaw, unmeasured: list[str], where) -> None:
+    """Refuse a requested equation-error fit the law cannot take (a state unmeasured, no
+    library, a parameter fixed or shared)."""
+    if unmeasured:
+        raise UserError(f"key 'fit.strategy': equation error needs every state measured; "
+                        f"{', '.join(unmeasured)} has no [measured] column", source=where)
+    if law.library is None:
+        raise UserError(f"key 'fit.strategy': equation error is not possible: {law.library_error}", source=where)
+    held = [*law.fixed, *law.shared]
+    if held:
+        raise UserError(f"key 'fit.strategy': equation error fits every parameter per application, but "
+                        f"{', '.join(held)} is [fit] fixed or shared; give output-error or auto", source=where)
+
+
+def _auto_strategy(law: PreparedLaw, unmeasured: list[str]) -> str:
+    """The strategy ``auto`` picks: algebraic without states, equation error where every state
+    is measured with a library and nothing fixed or shared, else output error."""
     if not law.states:
         return "algebraic"
     if unmeasured or law.library is None or law.fixed or law.shared:
