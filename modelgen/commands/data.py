@@ -90,6 +90,43 @@ def _application_lines(records: list[dict]) -> list[str]:
     return ["per application"] + out
 
 
+def _info_lines(summary: dict, per_application: bool, plot_out) -> list[str]:
+    """The text report of `modelgen data info`: one line per item of SUMMARY (the procedure's info)."""
+    r = summary["ranges"]
+    lines = [
+        f"file          {summary['path']} ({summary['format']}{_dialect(summary)}, sha256 {summary['sha256'][:12]})",
+        f"applications  {summary['n_applications']} ({summary['n_ok']} ok, {summary['n_failed']} failed)",
+        f"samples       {summary['n_samples']:,}",
+        f"rate          {_fmt_spread(summary['rate_hz'], 'Hz')}",
+        f"duration      {_fmt_spread(summary['duration_s'], 's')} per application (loaded phase)",
+        f"time          {_fmt_range(r['time'], 's')}",
+        f"mu            {_fmt_range(r['mu'])}",
+        f"temperature   {_fmt_range(r['temperature'], '°C')}",
+        f"normal_force  {_fmt_range(r['normal_force'], 'N')}",
+        f"velocity      {_fmt_range(r['velocity'], 'm/s')}",
+    ]
+    if summary["mean_mu"]:
+        m = summary["mean_mu"]
+        lines.append(f"mean COF      {m['mean']:.4f} ± {m['std']:.4f} over applications "
+                     f"(min {m['min']:.4f}, max {m['max']:.4f})")
+    if summary["reference_power_w"] is not None:
+        lines.append(f"P_ref         {summary['reference_power_w']:.6g} W "
+                     f"(median of per-application mean |F_n v|)")
+    if summary["columns"]:
+        lines.append("columns       " + ", ".join(f"{k}={v}" for k, v in summary["columns"].items()))
+    if "profile" in summary:
+        lines += _profile_lines(summary, per_application)
+    lines += _preparation_lines(summary["preparation"], summary["n_applications"])
+    problems = summary["problems"]
+    lines.append(f"problems      {len(problems) or 'none'}")
+    lines += [f"  {p}" for p in problems]
+    if per_application:
+        lines += _application_lines(summary["applications"])
+    if plot_out:
+        lines.append(f"plot          {plot_out}")
+    return lines
+
+
 @command.command("info")
 @click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=True))
 @click.option("--profile", default=None, metavar="NAME|FILE",
@@ -130,39 +167,7 @@ def info(files, profile, columns, contact, max_gap, force_offset, plot_out, as_j
 
         click.echo(summary_json(summary), nl=False)
         return
-    r = summary["ranges"]
-    lines = [
-        f"file          {summary['path']} ({summary['format']}{_dialect(summary)}, sha256 {summary['sha256'][:12]})",
-        f"applications  {summary['n_applications']} ({summary['n_ok']} ok, {summary['n_failed']} failed)",
-        f"samples       {summary['n_samples']:,}",
-        f"rate          {_fmt_spread(summary['rate_hz'], 'Hz')}",
-        f"duration      {_fmt_spread(summary['duration_s'], 's')} per application (loaded phase)",
-        f"time          {_fmt_range(r['time'], 's')}",
-        f"mu            {_fmt_range(r['mu'])}",
-        f"temperature   {_fmt_range(r['temperature'], '°C')}",
-        f"normal_force  {_fmt_range(r['normal_force'], 'N')}",
-        f"velocity      {_fmt_range(r['velocity'], 'm/s')}",
-    ]
-    if summary["mean_mu"]:
-        m = summary["mean_mu"]
-        lines.append(f"mean COF      {m['mean']:.4f} ± {m['std']:.4f} over applications "
-                     f"(min {m['min']:.4f}, max {m['max']:.4f})")
-    if summary["reference_power_w"] is not None:
-        lines.append(f"P_ref         {summary['reference_power_w']:.6g} W "
-                     f"(median of per-application mean |F_n v|)")
-    if summary["columns"]:
-        lines.append("columns       " + ", ".join(f"{k}={v}" for k, v in summary["columns"].items()))
-    if "profile" in summary:
-        lines += _profile_lines(summary, per_application)
-    lines += _preparation_lines(summary["preparation"], summary["n_applications"])
-    problems = summary["problems"]
-    lines.append(f"problems      {len(problems) or 'none'}")
-    lines += [f"  {p}" for p in problems]
-    if per_application:
-        lines += _application_lines(summary["applications"])
-    if plot_out:
-        lines.append(f"plot          {plot_out}")
-    click.echo("\n".join(lines))
+    click.echo("\n".join(_info_lines(summary, per_application, plot_out)))
 
 
 @command.command("synth")
