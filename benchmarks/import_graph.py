@@ -163,6 +163,17 @@ def layer(module: str) -> int:
     return LAYERS[best]
 
 
+def _pop_component(stack: list[str], on_stack: set[str], root: str) -> list[str]:
+    """Pop the strongly connected component whose root is ROOT off Tarjan's stack (ROOT last)."""
+    component = []
+    while True:
+        member = stack.pop()
+        on_stack.discard(member)
+        component.append(member)
+        if member == root:
+            return component
+
+
 def circles(graph: Graph) -> list[list[str]]:
     """Strongly connected components of more than one module (Tarjan, iterative)."""
     edges = graph.edges()
@@ -197,13 +208,7 @@ def circles(graph: Graph) -> list[list[str]]:
                 if work:
                     low[work[-1][0]] = min(low[work[-1][0]], low[node])
                 if low[node] == index[node]:
-                    component = []
-                    while True:
-                        member = stack.pop()
-                        on_stack.discard(member)
-                        component.append(member)
-                        if member == node:
-                            break
+                    component = _pop_component(stack, on_stack, node)
                     if len(component) > 1:
                         out.append(sorted(component))
     return sorted(out)
