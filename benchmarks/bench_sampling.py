@@ -239,6 +239,28 @@ def print_table(table: dict, seeds: list[int]) -> None:
           f"{'all' if cover else 'NOT all'} in {ACCEPT_COVER}")
 
 
+def _run_missing(args, generators: list[str]) -> None:
+    """Run and store every (generator, seed) of ARGS not yet in the store (--fast: the quick model)."""
+    for seed in args.seeds:
+        for gen in generators:
+            if (args.store / f"{gen}-{seed}.json").exists():
+                continue
+            res = (run_fast(gen, seed, args.store) if args.fast
+                   else run_one(gen, seed, tuple(args.models.split(",")), args.store))
+            print(f"bench_sampling: {gen} seed {seed}: {res}", file=sys.stderr, flush=True)
+
+
+def _redesign_stored(store: Path, generators: list[str], seeds: list[int]) -> None:
+    """Bring the design covariates of the stored runs older than DESIGN_VERSION up to date."""
+    thermal: dict = {}
+    for seed in seeds:
+        for gen in generators:
+            path = store / f"{gen}-{seed}.npz"
+            if path.exists() and int(np.load(path).get("design_version", 1)) < DESIGN_VERSION:
+                redesign(store, gen, seed, thermal)
+                print(f"bench_sampling: {gen} seed {seed}: design updated", file=sys.stderr, flush=True)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--run", action="store_true", help="run the studies and store their arrays")
@@ -259,21 +281,9 @@ def main() -> int:
         parser.error(f"unknown generator(s) {sorted(unknown)}; known: {', '.join(GENERATORS)}")
     args.store.mkdir(parents=True, exist_ok=True)
     if args.run:
-        for seed in args.seeds:
-            for gen in generators:
-                if (args.store / f"{gen}-{seed}.json").exists():
-                    continue
-                res = (run_fast(gen, seed, args.store) if args.fast
-                       else run_one(gen, seed, tuple(args.models.split(",")), args.store))
-                print(f"bench_sampling: {gen} seed {seed}: {res}", file=sys.stderr, flush=True)
+        _run_missing(args, generators)
     if args.redesign:
-        thermal: dict = {}
-        for seed in args.seeds:
-            for gen in generators:
-                path = args.store / f"{gen}-{seed}.npz"
-                if path.exists() and int(np.load(path).get("design_version", 1)) < DESIGN_VERSION:
-                    redesign(args.store, gen, seed, thermal)
-                    print(f"bench_sampling: {gen} seed {seed}: design updated", file=sys.stderr, flush=True)
+        _redesign_stored(args.store, generators, args.seeds)
     if args.analyse:
         table = analyse(args.store, generators, args.seeds)
         print_table(table, args.seeds)
