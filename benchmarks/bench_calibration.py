@@ -163,6 +163,49 @@ def summarise(results: list[dict]) -> dict:
     return out
 
 
+def _sampling_table(parser: argparse.ArgumentParser, args) -> int:
+    """--sampling-store: print (and with --json write) bench_sampling.py's table of the runs stored there."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import bench_sampling
+
+    if not args.sampling_store.is_dir():
+        parser.error(f"--sampling-store {args.sampling_store}: no such folder")
+    table = bench_sampling.analyse(args.sampling_store, list(bench_sampling.GENERATORS), args.seeds)
+    bench_sampling.print_table(table, args.seeds)
+    if args.json:
+        args.json.write_text(json.dumps(table, indent=1))
+    return 0
+
+
+def _synth_args(args) -> dict:
+    """The generator's keyword arguments that --applications, --duration and --model-error change."""
+    synth_args = {}
+    if args.applications is not None:
+        synth_args["n_applications"] = args.applications
+    if args.duration is not None:
+        synth_args["duration"] = args.duration
+    if args.model_error == "off":
+        synth_args["model_error"] = False
+    return synth_args
+
+
+def _print_model(name: str, e: dict) -> None:
+    """Print one model's block of the table: spread, then each method's standard error, ratio and block length."""
+    print(f"\n{e['label']} ({name}): P(stable) mean {100 * e['p_mean']:.1f} %, spread (sd) "
+          f"{100 * e['spread']:.2f} ± {100 * e['spread_se']:.2f} pp over {e['k']} procedures; "
+          f"lag-1 autocorrelation of max Re {e['lag1_mean']:.2f} (indicator {e['lag1_indicator_mean']:.2f})")
+    print(f"  {'method':<27}{'mean SE (pp)':>13}{'ratio':>8}   {'block length median [min, max]':<32}"
+          f"{'verdict':<10}set by (most often)")
+    for method, m in e["methods"].items():
+        bl = m["block_length"]
+        blocks = f"{bl['median']:.0f} [{bl['min']:.0f}, {bl['max']:.0f}]"
+        print(f"  {method:<27}{100 * m['mean_se']:>13.2f}{m['ratio']:>8.2f}   {blocks:<32}"
+              f"{'accepted' if m['accepted'] else 'outside':<10}{m['block_length_from'] or '-'}")
+    if e["fixed_block_ratio"]:
+        print("  moving block, fixed length: "
+              + ", ".join(f"b = {b}: {r:.2f}" for b, r in e["fixed_block_ratio"].items()))
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("100-115"),
@@ -182,25 +225,10 @@ def main() -> int:
                         help="print the calibration table of bench_sampling.py for the runs stored in DIR")
     args = parser.parse_args()
     if args.sampling_store is not None:
-        sys.path.insert(0, str(Path(__file__).resolve().parent))
-        import bench_sampling
-
-        if not args.sampling_store.is_dir():
-            parser.error(f"--sampling-store {args.sampling_store}: no such folder")
-        table = bench_sampling.analyse(args.sampling_store, list(bench_sampling.GENERATORS), args.seeds)
-        bench_sampling.print_table(table, args.seeds)
-        if args.json:
-            args.json.write_text(json.dumps(table, indent=1))
-        return 0
+        return _sampling_table(parser, args)
     if len(args.seeds) < 2:
         parser.error("need at least two seeds for a spread")
-    synth_args = {}
-    if args.applications is not None:
-        synth_args["n_applications"] = args.applications
-    if args.duration is not None:
-        synth_args["duration"] = args.duration
-    if args.model_error == "off":
-        synth_args["model_error"] = False
+    synth_args = _synth_args(args)
     from modelgen.data import synth
 
     t0 = time.perf_counter()
@@ -216,19 +244,7 @@ def main() -> int:
     print("ratio = spread of nominal P(stable) over the procedures / mean bootstrap standard error "
           f"(calibrated: ~1; accepted: {ACCEPT[0]}..{ACCEPT[1]})")
     for name, e in table.items():
-        print(f"\n{e['label']} ({name}): P(stable) mean {100 * e['p_mean']:.1f} %, spread (sd) "
-              f"{100 * e['spread']:.2f} ± {100 * e['spread_se']:.2f} pp over {e['k']} procedures; "
-              f"lag-1 autocorrelation of max Re {e['lag1_mean']:.2f} (indicator {e['lag1_indicator_mean']:.2f})")
-        print(f"  {'method':<27}{'mean SE (pp)':>13}{'ratio':>8}   {'block length median [min, max]':<32}"
-              f"{'verdict':<10}set by (most often)")
-        for method, m in e["methods"].items():
-            bl = m["block_length"]
-            blocks = f"{bl['median']:.0f} [{bl['min']:.0f}, {bl['max']:.0f}]"
-            print(f"  {method:<27}{100 * m['mean_se']:>13.2f}{m['ratio']:>8.2f}   {blocks:<32}"
-                  f"{'accepted' if m['accepted'] else 'outside':<10}{m['block_length_from'] or '-'}")
-        if e["fixed_block_ratio"]:
-            print("  moving block, fixed length: "
-                  + ", ".join(f"b = {b}: {r:.2f}" for b, r in e["fixed_block_ratio"].items()))
+        _print_model(name, e)
     if args.json:
         args.json.write_text(json.dumps({"seeds": seeds, "synth_args": synth_args, "n_boot": args.n_boot,
                                          "models": table, "procedures": results}, indent=2) + "\n")
