@@ -171,6 +171,28 @@ def _cold_runs(parser, args) -> int:
     return n_cold
 
 
+def _scaled_run(tmp: Path, cache: Path, scale: int) -> dict:
+    """--scale K: synthesise K x 461 applications, run once cold (validates, caches), return the warm run."""
+    data = tmp / f"procedure-x{scale}.parquet"
+    env = dict(os.environ, MODELGEN_CACHE_DIR=str(cache))
+    subprocess.run([sys.executable, "-m", "modelgen", "data", "synth", "--out", str(data),
+                    "--applications", str(461 * scale), "--artefacts", "none"],
+                   env=env, check=True, stdout=subprocess.DEVNULL)
+    run_once(sys.executable, cache, tmp / "scaled-cold", data)   # validates, caches
+    return run_once(sys.executable, cache, tmp / "scaled-warm", data)
+
+
+def _fit_line(fits: dict) -> str:
+    """The line on `modelgen fit`'s median times against FIT_TARGET (and the baseline's, if timed)."""
+    wall, cpu = _median(fits["current"], lambda r: r["wall"]), _median(fits["current"], lambda r: r["cpu"])
+    line = (f"fit (461 applications, Ostermeyer law): {wall:.1f} s wall ({cpu:.1f} s CPU), target "
+            f"{FIT_TARGET:g} s ({'meets' if wall <= FIT_TARGET else 'misses'} by the wall time)")
+    if "baseline" in fits:
+        b, bc = _median(fits["baseline"], lambda r: r["wall"]), _median(fits["baseline"], lambda r: r["cpu"])
+        line += f"; baseline {b:.1f} s wall ({bc:.1f} s CPU): {b / wall:.2f}x wall, {bc / cpu:.2f}x CPU"
+    return line
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3, help="runs of each kind (medians; default 3)")
@@ -201,28 +223,14 @@ def main() -> int:
         for k in range(args.repeat if args.fit else 0):
             for name, python in impls.items():
                 fits[name].append(fit_once(python, caches[name][0], tmp / f"{name}-fit{k}"))
-        scaled = None
-        if args.scale > 1:
-            data = tmp / f"procedure-x{args.scale}.parquet"
-            env = dict(os.environ, MODELGEN_CACHE_DIR=str(caches["current"][0]))
-            subprocess.run([sys.executable, "-m", "modelgen", "data", "synth", "--out", str(data),
-                            "--applications", str(461 * args.scale), "--artefacts", "none"],
-                           env=env, check=True, stdout=subprocess.DEVNULL)
-            run_once(sys.executable, caches["current"][0], tmp / "scaled-cold", data)   # validates, caches
-            scaled = run_once(sys.executable, caches["current"][0], tmp / "scaled-warm", data)
+        scaled = _scaled_run(tmp, caches["current"][0], args.scale) if args.scale > 1 else None
     print(f"end: {_load()}")
     _table("current", runs["current"], runs.get("baseline"))
     if "baseline" in runs:
         _table("baseline", runs["baseline"], None)
     _verdicts(runs, scaled, args.scale)
     if args.fit:
-        wall, cpu = _median(fits["current"], lambda r: r["wall"]), _median(fits["current"], lambda r: r["cpu"])
-        line = (f"fit (461 applications, Ostermeyer law): {wall:.1f} s wall ({cpu:.1f} s CPU), target "
-                f"{FIT_TARGET:g} s ({'meets' if wall <= FIT_TARGET else 'misses'} by the wall time)")
-        if "baseline" in fits:
-            b, bc = _median(fits["baseline"], lambda r: r["wall"]), _median(fits["baseline"], lambda r: r["cpu"])
-            line += f"; baseline {b:.1f} s wall ({bc:.1f} s CPU): {b / wall:.2f}x wall, {bc / cpu:.2f}x CPU"
-        print(line)
+        print(_fit_line(fits))
     return 0
 
 
