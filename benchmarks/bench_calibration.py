@@ -5,9 +5,10 @@ seeds ``--seeds``, default 100-115) and compares, per friction model, the standa
 deviation of the nominal P(stable) over the procedures (what "another procedure on the
 same material" really does) with the mean standard error the bootstrap reports from one
 procedure, for every bootstrap method (iid, moving-block, stationary) on the same study
-arrays, with the block length chosen as the study chooses it (one per procedure: the
-longest Politis-White length over every model's curves and the measured COF summaries)
-and, for comparison, by the former per-model rule (``moving-block (own curves)``). A
+arrays, with the block length chosen as the study chooses it (per model: the longest
+Politis-White length over that model's curves and the measured COF summaries of its own
+applications, :func:`modelgen.uq.study.model_series`) and, for comparison, from the three
+curves alone (``moving-block (own curves)``). A
 calibrated interval has ratio spread / mean SE near 1; the acceptance band of issue 11 is
 [0.6, 1.6] for both models.
 
@@ -79,7 +80,7 @@ def one_procedure(task: tuple) -> dict:
 
     from modelgen.data import synthesize
     from modelgen.uq import bootstrap
-    from modelgen.uq.study import StudyOptions, procedure_series, run_study
+    from modelgen.uq.study import StudyOptions, model_series, run_study
 
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=f"modelgen-calib-{seed}-") as tmp:
@@ -88,8 +89,8 @@ def one_procedure(task: tuple) -> dict:
         result = run_study(path, options=StudyOptions(n_boot=n_boot, seed=0, extremes_check=False,
                                                       identification_draws=0, sweeps=False))
     out = {"seed": seed, "models": {}}
-    series = procedure_series(result.models)
     for name, ms in result.models.items():
+        series = model_series(ms)           # the study chooses each model's block length from its own series
         curves = {"nominal": ms.nominal, "min": ms.upper, "max": ms.lower}
         row = {"label": ms.label, "p_stable": ms.summary["p_stable"]["nominal"],
                "n": int(np.isfinite(ms.nominal).sum()), "methods": {}}
