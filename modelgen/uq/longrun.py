@@ -228,15 +228,31 @@ def distinct_models(tau_short, share_short, tau_long, share_long) -> tuple[np.nd
     return unique, inverse.ravel()
 
 
+def _state_space(tau_short, share_short, tau_long, share_long):
+    """The filter's constants per model: lag-1 coefficients, shares, white share and the AR
+    innovations' variances ``(phi1, phi2, s1, s2, r, q1, q2)``, each (G,)."""
+    phi1, phi2 = np.exp(-1.0 / np.asarray(tau_short, float)), np.exp(-1.0 / np.asarray(tau_long, float))
+    s1, s2 = np.asarray(share_short, float), np.asarray(share_long, float)
+    r = np.maximum(1.0 - s1 - s2, 0.0)
+    return phi1, phi2, s1, s2, r, s1 * (1.0 - phi1 ** 2), s2 * (1.0 - phi2 ** 2)
+
+
+def _restricted(C: np.ndarray, logdet: np.ndarray, n: int):
+    """``(loglik (G,), s2 (G,))`` from the whitened cross products ``C`` (G, m, m) of ``[u, X]``
+    and the innovations' log-determinant: the design integrated out, the scale profiled."""
+    cyy, cyx, cxx = C[:, 0, 0], C[:, 0, 1:], C[:, 1:, 1:]
+    rss = cyy - np.einsum("gi,gi->g", cyx, np.linalg.solve(cxx, cyx[:, :, None])[:, :, 0])
+    k = C.shape[1] - 1
+    _, logdet_x = np.linalg.slogdet(cxx)
+    return -0.5 * (logdet + logdet_x + (n - k) * np.log(rss / (n - k))), rss / (n - k)
+
+
 def _reml_filter(u: np.ndarray, X: np.ndarray, tau_short, share_short, tau_long, share_long):
     """:func:`reml_loglik` for the given models (no deduplication)."""
     n = u.size
     Y = np.column_stack([u, X])
     m = Y.shape[1]
-    phi1, phi2 = np.exp(-1.0 / np.asarray(tau_short, float)), np.exp(-1.0 / np.asarray(tau_long, float))
-    s1, s2 = np.asarray(share_short, float), np.asarray(share_long, float)
-    r = np.maximum(1.0 - s1 - s2, 0.0)
-    q1, q2 = s1 * (1.0 - phi1 ** 2), s2 * (1.0 - phi2 ** 2)
+    phi1, phi2, s1, s2, r, q1, q2 = _state_space(tau_short, share_short, tau_long, share_long)
     G = phi1.size
     P11, P22, P12 = s1.copy(), s2.copy(), np.zeros(G)
     a1, a2 = np.zeros((G, m)), np.zeros((G, m))
@@ -268,11 +284,7 @@ def _reml_filter(u: np.ndarray, X: np.ndarray, tau_short, share_short, tau_long,
         a2 *= p2
         u11, u22, u12 = P11 - k1 * k1 * F, P22 - k2 * k2 * F, P12 - k1 * k2 * F
         P11, P22, P12 = f11 * u11 + q1, f22 * u22 + q2, f12 * u12
-    cyy, cyx, cxx = C[:, 0, 0], C[:, 0, 1:], C[:, 1:, 1:]
-    rss = cyy - np.einsum("gi,gi->g", cyx, np.linalg.solve(cxx, cyx[:, :, None])[:, :, 0])
-    k = m - 1
-    _, logdet_x = np.linalg.slogdet(cxx)
-    return -0.5 * (logdet + logdet_x + (n - k) * np.log(rss / (n - k))), rss / (n - k)
+    return _restricted(C, logdet, n)
 
 
 def reml_loglik_reference(u: np.ndarray, X: np.ndarray, tau_short, share_short, tau_long, share_long):
@@ -290,10 +302,7 @@ def reml_loglik_reference(u: np.ndarray, X: np.ndarray, tau_short, share_short, 
     n = u.size
     Y = np.column_stack([u, X])
     m = Y.shape[1]
-    phi1, phi2 = np.exp(-1.0 / np.asarray(tau_short, float)), np.exp(-1.0 / np.asarray(tau_long, float))
-    s1, s2 = np.asarray(share_short, float), np.asarray(share_long, float)
-    r = np.maximum(1.0 - s1 - s2, 0.0)
-    q1, q2 = s1 * (1.0 - phi1 ** 2), s2 * (1.0 - phi2 ** 2)
+    phi1, phi2, s1, s2, r, q1, q2 = _state_space(tau_short, share_short, tau_long, share_long)
     G = phi1.size
     P11, P22, P12 = s1.copy(), s2.copy(), np.zeros(G)
     a1, a2 = np.zeros((G, m)), np.zeros((G, m))
@@ -310,11 +319,7 @@ def reml_loglik_reference(u: np.ndarray, X: np.ndarray, tau_short, share_short, 
         a2 = phi2[:, None] * (a2 + k2[:, None] * v)
         u11, u22, u12 = P11 - k1 * k1 * F, P22 - k2 * k2 * F, P12 - k1 * k2 * F
         P11, P22, P12 = phi1 ** 2 * u11 + q1, phi2 ** 2 * u22 + q2, phi1 * phi2 * u12
-    cyy, cyx, cxx = C[:, 0, 0], C[:, 0, 1:], C[:, 1:, 1:]
-    rss = cyy - np.einsum("gi,gi->g", cyx, np.linalg.solve(cxx, cyx[:, :, None])[:, :, 0])
-    k = m - 1
-    _, logdet_x = np.linalg.slogdet(cxx)
-    return -0.5 * (logdet + logdet_x + (n - k) * np.log(rss / (n - k))), rss / (n - k)
+    return _restricted(C, logdet, n)
 
 
 def model_grid(n: int) -> np.ndarray:
