@@ -82,12 +82,14 @@ def output_names(name: str, backends=None) -> dict[str, str]:
     return {key: file for b in _backends(backends) for key, file in b.outputs(name).items()}
 
 
-def environment(backends=None) -> jinja2.Environment:
-    """The one jinja2 environment of code generation and the docs pages (StrictUndefined, no
-    autoescape): template ``<backend>/<file>`` is ``<file>`` in that backend's ``templates/``
-    folder, ``docs/<file>`` a docs-page template (``templates/docs/``)."""
+def environment(backends=None, folders: Mapping[str, Path] | None = None) -> jinja2.Environment:
+    """The one jinja2 environment of code generation, the docs pages and the model files
+    modelgen writes (StrictUndefined, no autoescape): template ``<backend>/<file>`` is
+    ``<file>`` in that backend's ``templates/`` folder, ``docs/<file>`` a docs-page template
+    (``templates/docs/``), ``<prefix>/<file>`` a file of ``folders[prefix]``."""
     loaders = {b.name: jinja2.FileSystemLoader(str(b.folder / "templates")) for b in _backends(backends)}
     loaders["docs"] = jinja2.FileSystemLoader(str(paths.templates_dir() / "docs"))
+    loaders.update({prefix: jinja2.FileSystemLoader(str(folder)) for prefix, folder in (folders or {}).items()})
     env = jinja2.Environment(
         loader=jinja2.PrefixLoader(loaders),
         undefined=jinja2.StrictUndefined,

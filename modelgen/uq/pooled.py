@@ -312,7 +312,7 @@ class _PosteriorDraws:
     (one random stream, consumed in application order)."""
 
     def __init__(self, ms, n_draws: int, seed, library):
-        self.ms, self.seed, self.library = ms, seed, library
+        self.seed, self.library = seed, library
         self.has = np.array([r.posterior is not None and np.isfinite(v) for r, v in zip(ms.records, ms.nominal)])
         self.recs = [r for r, h in zip(ms.records, self.has) if h]
         self.B = min((len(r.posterior["replicates"]["mean"]) if "replicates" in r.posterior else 1)
