@@ -66,7 +66,6 @@ region, residual, realness and tolerance rules.
 
 from __future__ import annotations
 
-import contextlib
 import time
 from dataclasses import dataclass, field
 
@@ -76,6 +75,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from ..errors import UserError
+from ..runtime.blas import blas_threads
 from . import coverage
 
 #: eigenvalues closer than this (relative) may be copies of one eigenpair (see _merge)
@@ -337,18 +337,6 @@ def _check_regular(pencil: _Pencil) -> None:
                         "mass, damping or stiffness: the QEP is singular (an unconnected DOF)", source="matrices")
 
 
-def blas_threads(limit):
-    """A context holding BLAS at ``limit`` threads (None: leave the library's setting)."""
-    if limit is None:
-        return contextlib.nullcontext()
-    if not _CONTROLLER:  # one scan of the loaded libraries per process (a scan reads /proc: ~2 ms)
-        from threadpoolctl import ThreadpoolController
-
-        _CONTROLLER.append(ThreadpoolController())
-    return _CONTROLLER[0].limit(limits=int(limit), user_api="blas")
-
-
-_CONTROLLER: list = []
 
 
 # --------------------------------------------------------------------------- accuracy

@@ -51,7 +51,8 @@ import numpy as np
 
 from ..errors import UserError
 from ..parameters import broadcast
-from .cea import CEAOptions, blas_threads, companion, finite_pencil_eigenvalues, in_region, sort_descending
+from ..runtime.blas import blas_threads
+from .cea import CEAOptions, companion, finite_pencil_eigenvalues, in_region, sort_descending
 from .evaluator import MatrixEvaluator, max_real_of, resolve_region
 
 CHUNK = 256

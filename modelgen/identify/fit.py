@@ -255,11 +255,11 @@ def fit_applications(apps, laws: dict, options=None, finish=None) -> list[dict]:
     on the work (several times the single-thread time on a busy machine); parallelism is
     across applications, by the executor.
     """
-    from threadpoolctl import threadpool_limits
+    from ..runtime.blas import blas_threads
 
     opts = FitOptions.coerce(options)
     finish = finish or _result
-    with threadpool_limits(limits=1, user_api="blas"):
+    with blas_threads(1):
         return _fit_each(apps, laws, opts, finish)
 
 

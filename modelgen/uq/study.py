@@ -626,13 +626,9 @@ def _small_blas(models: dict):
     a few thousand parameter sets), where waking BLAS threads costs more than the work —
     several times the single-thread time on a busy machine. Matrix (FE) models keep the
     BLAS default (large factorisations)."""
-    import contextlib
+    from ..runtime.blas import blas_threads
 
-    if any(is_matrix_model(m) for m in models.values()):
-        return contextlib.nullcontext()
-    from threadpoolctl import threadpool_limits
-
-    return threadpool_limits(limits=1, user_api="blas")
+    return blas_threads(None if any(is_matrix_model(m) for m in models.values()) else 1)
 
 
 def _run(data, columns, options: StudyOptions, executor: Executor, stages: Stages, models: dict, sources: dict):

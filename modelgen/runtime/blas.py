@@ -1,0 +1,24 @@
+"""How many threads BLAS may use inside a block of work.
+
+The project's arrays are small in the fits and the reduced FE models (thousands of samples,
+a few hundred states), where waking a multi-threaded BLAS costs more than the work; the
+callers hold it at one thread there and leave it to the library elsewhere.
+"""
+
+from __future__ import annotations
+
+import contextlib
+
+_CONTROLLER: list = []
+
+
+def blas_threads(limit: int | None):
+    """A context holding BLAS at ``limit`` threads (None: leave the library's setting). The
+    loaded libraries are scanned once per process (a scan reads /proc: about 2 ms)."""
+    if limit is None:
+        return contextlib.nullcontext()
+    if not _CONTROLLER:
+        from threadpoolctl import ThreadpoolController
+
+        _CONTROLLER.append(ThreadpoolController())
+    return _CONTROLLER[0].limit(limits=int(limit), user_api="blas")
