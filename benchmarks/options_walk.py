@@ -1,0 +1,292 @@
+"""Where a study's options travel: a static walk of the calls from ``run_study``.
+
+Starting at :func:`modelgen.uq.study.run_study` with its parameter ``options``, the walk
+reads every function's source with :mod:`ast` and follows each call that passes
+``options`` or a value taken from it (``options.backend``, a name assigned from an
+expression that uses it, ``replace(options, ...)``) into a modelgen function: the
+callee's parameters that receive such a value are followed in turn. Callees are resolved
+from the names the caller's module defines and imports (``from .x import f``, ``from . import
+x`` then ``x.f``, ``import modelgen.x as y``), a class call to its ``__init__`` and
+``self.f`` to the enclosing class; a call on any other object (``executor.map``,
+``ms.evaluator.max_real``) is not followed: the walk cannot know its class.
+
+Counted, per call (each function is entered once per set of followed parameters):
+
+* a **move**: the call goes to a function of another module;
+* a **climb**: the call goes from a module of a lower layer to a module of a higher one
+  (layers of ``benchmarks/import_graph.py``); a return is not a climb;
+* a **lookup**: the call goes to the module that turns a name back into a model or an
+  evaluator (``modelgen.registry``, ``modelgen.workspace``).
+
+Run ``python benchmarks/options_walk.py`` (``--root OTHER/modelgen`` reads another
+checkout, ``--quiet`` prints the counts only); ``tests/test_import_graph.py`` holds the
+walk to at most :data:`MAX_CLIMBS` climbs and checks that it found a walk at all.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import importlib.util
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+_HERE = Path(__file__).resolve().parent
+_spec = importlib.util.spec_from_file_location("import_graph", _HERE / "import_graph.py")
+graph = sys.modules.get("import_graph") or importlib.util.module_from_spec(_spec)
+if "import_graph" not in sys.modules:
+    sys.modules["import_graph"] = graph
+    _spec.loader.exec_module(graph)
+
+START = ("modelgen.uq.study", "run_study", ("options",))
+#: calls back up a layer the project allows on the options' way
+MAX_CLIMBS = 3
+
+
+@dataclass
+class Module:
+    """One module's functions (``name`` or ``Class.name`` -> def), classes and imported names."""
+
+    name: str
+    functions: dict = field(default_factory=dict)
+    classes: set = field(default_factory=set)
+    imports: dict = field(default_factory=dict)     # local name -> (module, attribute or None)
+
+
+@dataclass(frozen=True)
+class Call:
+    caller: str          # module:function
+    callee: str
+    line: int
+    depth: int
+    carried: tuple       # the callee's parameters that receive the options (or values from them)
+    move: bool
+    climb: bool
+
+
+def _read(name: str, path: Path, modules: dict) -> Module:
+    tree = ast.parse(path.read_text(), filename=str(path))
+    out = Module(name)
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    for node in tree.body:
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            out.functions[node.name] = node
+        elif isinstance(node, ast.ClassDef):
+            out.classes.add(node.name)
+            for item in node.body:
+                if isinstance(item, ast.FunctionDef | ast.AsyncFunctionDef):
+                    out.functions[f"{node.name}.{item.name}"] = item
+    out.imports = _imported(tree, package, modules)
+    return out
+
+
+def _imported(tree: ast.AST, package: str, modules: dict) -> dict:
+    """Local name -> (module, None) or (module, attribute) of every import in a module (at
+    module level and in functions alike)."""
+    out = {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                out[alias.asname or alias.name.split(".")[0]] = (alias.name if alias.asname else
+                                                                 alias.name.split(".")[0], None)
+        elif isinstance(node, ast.ImportFrom):
+            stem = _stem(node, package)
+            for alias in node.names:
+                sub = f"{stem}.{alias.name}"
+                out[alias.asname or alias.name] = (sub, None) if sub in modules else (stem, alias.name)
+    return out
+
+
+def _stem(node: ast.ImportFrom, package: str) -> str:
+    if not node.level:
+        return node.module or ""
+    base = package.split(".")
+    base = base[:len(base) - (node.level - 1)]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
+def _taken(expr: ast.AST, names: set) -> bool:
+    """Whether ``expr`` is a carrier itself or a value taken from one: ``options``,
+    ``options.fe.values``, ``options.models[0]``, ``replace(options, ...)``."""
+    while isinstance(expr, ast.Attribute | ast.Subscript | ast.Starred):
+        expr = expr.value
+    if isinstance(expr, ast.Call) and isinstance(expr.func, ast.Name) and expr.func.id == "replace" and expr.args:
+        return _taken(expr.args[0], names)
+    return isinstance(expr, ast.Name) and expr.id in names
+
+
+def _targets(target: ast.AST) -> list[str]:
+    return [n.id for n in ast.walk(target) if isinstance(n, ast.Name)]
+
+
+def _carriers(fn: ast.AST, params: set) -> set:
+    """The names in ``fn`` bound to the options or to a value taken from them (to a fixed point)."""
+    names = set(params)
+    while True:
+        before = len(names)
+        for node in ast.walk(fn):
+            if isinstance(node, ast.Assign | ast.AnnAssign) and node.value is not None and _taken(node.value, names):
+                for target in (node.targets if isinstance(node, ast.Assign) else [node.target]):
+                    names.update(_targets(target))
+            elif isinstance(node, ast.withitem) and node.optional_vars is not None \
+                    and _taken(node.context_expr, names):
+                names.update(_targets(node.optional_vars))
+        if len(names) == before:
+            return names
+
+
+class Walk:
+    """The walk over a package folder (see the module doc)."""
+
+    def __init__(self, root: Path = graph.ROOT):
+        paths = graph.module_names(root)
+        self.modules = {name: _read(name, path, paths) for name, path in paths.items()}
+        self.calls: list[Call] = []
+        self.unresolved = 0
+
+    def resolve(self, module: str, func: str, call: ast.Call):
+        """(module, function) of a call's target in modelgen, or None."""
+        f = call.func
+        here = self.modules[module]
+        if isinstance(f, ast.Name):
+            return self._named(module, f.id)
+        if isinstance(f, ast.Attribute) and isinstance(f.value, ast.Name):
+            owner = f.value.id
+            if owner == "self" and "." in func:
+                cls = func.split(".")[0]
+                return self._function(module, f"{cls}.{f.attr}")
+            typed = self._annotated(module, func, owner)
+            if typed is not None:
+                return self._function(typed[0], f"{typed[1]}.{f.attr}")
+            if owner in here.imports:
+                target, attr = here.imports[owner]
+                if attr is None and target in self.modules:
+                    return self._function(target, f.attr)
+                if attr is not None and f"{target}.{attr}" in self.modules:
+                    return self._function(f"{target}.{attr}", f.attr)
+        return None
+
+    def _annotated(self, module: str, func: str, name: str):
+        """(module, class) of a parameter of ``func`` annotated with a modelgen class, or None."""
+        fn = self.modules[module].functions.get(func)
+        args = fn.args.posonlyargs + fn.args.args + fn.args.kwonlyargs if fn is not None else []
+        for a in args:
+            if a.arg == name and a.annotation is not None:
+                ann = a.annotation
+                if isinstance(ann, ast.BinOp):               # Workspace | None
+                    ann = ann.left
+                if isinstance(ann, ast.Constant) and isinstance(ann.value, str):
+                    ann = ast.parse(ann.value.split("|")[0].strip(), mode="eval").body
+                if isinstance(ann, ast.Name):
+                    found = self._named(module, ann.id)
+                    if found is not None and found[1].endswith("__init__"):
+                        return found[0], found[1].split(".")[0]
+                    if found is not None and found[1] in self.modules[found[0]].classes:
+                        return found
+        return None
+
+    def _named(self, module: str, name: str, hops: int = 0):
+        here = self.modules.get(module)
+        if here is None or hops > 4:
+            return None
+        found = self._function(module, name)
+        if found is not None:
+            return found
+        if name in here.imports:
+            target, attr = here.imports[name]
+            if attr is not None and target in self.modules:
+                return self._named(target, attr, hops + 1)
+        return None
+
+    def _function(self, module: str, name: str):
+        here = self.modules.get(module)
+        if here is None:
+            return None
+        if name in here.functions:
+            return module, name
+        if name in here.classes:
+            return (module, f"{name}.__init__") if f"{name}.__init__" in here.functions else (module, name)
+        return None
+
+    def run(self, start=START) -> list[Call]:
+        seen: set = set()
+        self._enter(start[0], start[1], set(start[2]), 0, seen)
+        return self.calls
+
+    def _enter(self, module: str, func: str, params: set, depth: int, seen: set) -> None:
+        key = (module, func, frozenset(params))
+        fn = self.modules[module].functions.get(func)
+        if key in seen or fn is None:
+            return
+        seen.add(key)
+        carriers = _carriers(fn, params)
+        calls = sorted((n for n in ast.walk(fn) if isinstance(n, ast.Call)), key=lambda n: (n.lineno, n.col_offset))
+        for call in calls:
+            carried_args = [i for i, a in enumerate(call.args) if _taken(a, carriers)]
+            carried_kw = [k.arg for k in call.keywords if k.arg and _taken(k.value, carriers)]
+            if not carried_args and not carried_kw:
+                continue
+            target = self.resolve(module, func, call)
+            if target is None:
+                self.unresolved += 1
+                continue
+            received = self._parameters(target, carried_args, carried_kw)
+            if not received:
+                continue
+            move = target[0] != module
+            climb = graph.layer(target[0]) > graph.layer(module)
+            self.calls.append(Call(f"{module}:{func}", f"{target[0]}:{target[1]}", call.lineno, depth,
+                                   tuple(sorted(received)), move, climb))
+            self._enter(target[0], target[1], received, depth + 1, seen)
+
+    def _parameters(self, target, positional: list[int], keywords: list[str]) -> set:
+        fn = self.modules[target[0]].functions.get(target[1])
+        if fn is None:
+            return set()
+        names = [a.arg for a in fn.args.posonlyargs + fn.args.args]
+        if "." in target[1] and names and names[0] in ("self", "cls"):
+            names = names[1:]
+        known = set(names) | {a.arg for a in fn.args.kwonlyargs}
+        out = {names[i] for i in positional if i < len(names)}
+        out |= {k for k in keywords if k in known}
+        return out
+
+
+#: where a name is turned back into a loaded model or evaluator
+LOOKUPS = ("modelgen.registry:", "modelgen.workspace:")
+
+
+def counts(calls: list[Call]) -> dict:
+    """Calls, moves, climbs, modules visited and lookups (calls into :data:`LOOKUPS`) of a walk."""
+    return {"calls": len(calls), "moves": sum(c.move for c in calls), "climbs": sum(c.climb for c in calls),
+            "modules": len({c.callee.split(":")[0] for c in calls} | {c.caller.split(":")[0] for c in calls}),
+            "lookups": sum(c.callee.startswith(LOOKUPS) for c in calls)}
+
+
+def _short(qualified: str) -> str:
+    return qualified.removeprefix("modelgen.")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--root", type=Path, default=graph.ROOT,
+                        help="the modelgen package folder to read (default: this checkout's)")
+    parser.add_argument("--quiet", action="store_true", help="print the counts only")
+    args = parser.parse_args(argv)
+    walk = Walk(args.root)
+    calls = walk.run()
+    if not args.quiet:
+        for c in calls:
+            mark = " CLIMB" if c.climb else (" move" if c.move else "")
+            print(f"{'  ' * c.depth}{_short(c.caller)}:{c.line} -> {_short(c.callee)} "
+                  f"({', '.join(c.carried)}){mark}")
+    n = counts(calls)
+    print(f"options from run_study: {n['calls']} calls carry them through {n['modules']} modules; "
+          f"{n['moves']} moves between modules, {n['climbs']} climbs to a higher layer (allowed {MAX_CLIMBS}), "
+          f"{n['lookups']} model/evaluator lookups; {walk.unresolved} calls on objects not followed")
+    return 0 if n["climbs"] <= MAX_CLIMBS else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
