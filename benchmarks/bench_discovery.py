@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from modelgen import registry
+from modelgen import load_model
 from modelgen.data import open_procedure, read_truth, synth
 from modelgen.identify.discovery import (DiscoveryOptions, discover_procedure, prepare_discovery,
                                          scan_application)
@@ -104,7 +104,7 @@ def robustness(apps, truth, law, settings, pools, repeats, seed) -> None:
 
 
 def run(seed: int, model_error: bool, pools, repeats, folder: Path, robust: bool = True) -> bool:
-    law = registry.model(MODEL).law
+    law = load_model(MODEL).law
     procedure, truth = _procedure(folder, seed, model_error)
     apps = list(procedure.applications())
     kind = _by_id(truth, "type")

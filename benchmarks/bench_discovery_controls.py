@@ -54,7 +54,7 @@ def _seeds(text: str) -> list[int]:
 
 def one(truth: str, seed: int, n_apps: int, folder: Path) -> dict:
     import modelgen
-    from modelgen import registry
+    from modelgen import load_model
     from modelgen.data import open_procedure, synthesize
     from modelgen.identify.discovery import discover_procedure
 
@@ -66,7 +66,7 @@ def one(truth: str, seed: int, n_apps: int, folder: Path) -> dict:
                   "schedule": spec["schedule"]}
     synthesize(path, n_applications=n_apps, seed=seed, artefacts="realistic", **kwargs)
     t0 = time.perf_counter()
-    found = discover_procedure(open_procedure(path), registry.model(MODEL).law)
+    found = discover_procedure(open_procedure(path), load_model(MODEL).law)
     seconds = time.perf_counter() - t0
     state = "mu"
     expected = set(found.expected[state])

@@ -38,7 +38,7 @@ def main() -> int:
     parser.add_argument("--applications", type=int, default=None, help="use only the first N applications")
     args = parser.parse_args()
 
-    from modelgen import registry
+    from modelgen import load_model
     from modelgen.identify.fit import BatchRefit
     from modelgen.uq import extremes, fuzzy
     from study_fits import PLAIN, STATEFUL, fit_procedure
@@ -55,7 +55,7 @@ def main() -> int:
                           np.array([[f.bands["mu"][1], f.bands["T_p"][1]] for f in ok]))
     cfits = [f for f in fits if f.coulomb and np.isfinite(f.coulomb.get("mu_mean", np.nan))]
     mean = np.array([f.coulomb["mu_mean"] for f in cfits])
-    ev_c = registry.evaluator(plain, "auto")
+    ev_c = load_model(plain).evaluator("auto")
     problems[plain] = (lambda a, d: ev_c.max_real({"mu": mean[a] + d[:, 0]}), fuzzy.Grid(1),
                        np.array([[f.coulomb["mu_min"] - f.coulomb["mu_mean"]] for f in cfits]),
                        np.array([[f.coulomb["mu_max"] - f.coulomb["mu_mean"]] for f in cfits]))

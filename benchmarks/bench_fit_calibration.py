@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-from modelgen import registry
+from modelgen import load_model
 from modelgen.identify.calibration import Generator, calibrate, calibrate_shared, with_shared
 from modelgen.paths import models_dir
 
@@ -89,7 +89,7 @@ def main():
         if cell == "shared":
             continue
         model, strategy = CELLS[cell][:2]
-        law = registry.model(model).law
+        law = load_model(model).law
         for name in args.generators.split(","):
             t0 = time.perf_counter()
             c = calibrate(law, strategy, generator(cell, name), seeds)
@@ -97,7 +97,7 @@ def main():
     if "shared" in only:
         # D_c one material constant: no scatter; the joint fit per procedure gives one z
         params = {**RATESTATE, "D_c": (0.5, 0.0)}
-        law = with_shared(registry.model("hoffmann_ratestate").law, ["D_c"])
+        law = with_shared(load_model("hoffmann_ratestate").law, ["D_c"])
         for name in args.generators.split(","):
             noise, model_error = GENERATORS[name]
             g = Generator(name, str(models_dir() / "ratestate.toml"), "velocity_steps", params, noise, model_error, 6)

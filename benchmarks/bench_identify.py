@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from modelgen import registry
+from modelgen import load_model
 from modelgen.data import Application, synth
 from modelgen.identify.fit import estimate, fit_application, prepare
 from modelgen.paths import models_dir
@@ -89,7 +89,7 @@ def laws(n: int, seed: int) -> None:
         for name, model, bar in (("stribeck_stops", "hoffmann_stribeck", 0.10),
                                  ("ratestate_steps", "hoffmann_ratestate", 0.15)):
             proc = synth.generate(n, seed=seed, procedure=_procedure_file(Path(tmp), name))
-            law = prepare(registry.model(model).law)
+            law = prepare(load_model(model).law)
             t0 = time.perf_counter()
             fits = [fit_application(a, law) for a in applications(proc)]
             per_app = (time.perf_counter() - t0) / n
@@ -99,7 +99,7 @@ def laws(n: int, seed: int) -> None:
 
 
 def output_error(n: int, seed: int) -> None:
-    law = prepare(registry.model("hoffmann_ostermeyer").law)
+    law = prepare(load_model("hoffmann_ostermeyer").law)
     names = list(law.params)
     proc = synth.generate(n, seed=seed + 1, model_error_on=False)
     for label, factor in (("clean default procedure", 1.0), ("3x COF noise", 3.0)):

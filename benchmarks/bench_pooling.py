@@ -66,7 +66,6 @@ def _procedure_file(folder: Path, ramp_start: float) -> Path:
 
 
 def one_seed(seed: int, folder: Path, procedure: Path, n_apps: int, model_error: bool) -> dict:
-    from modelgen import registry
     from modelgen.data import synthesize
     from modelgen.data.synth import read_truth
     from modelgen.uq.study import StudyOptions, _model_units, run_study
@@ -81,7 +80,7 @@ def one_seed(seed: int, folder: Path, procedure: Path, n_apps: int, model_error:
     ms = res.models[MODEL]
     truth = read_truth(data)
     params = {k: np.asarray(truth[k], dtype=np.float64) for k in ms.parameter_names}
-    true_re = np.asarray(registry.evaluator(MODEL, "auto").max_real(_model_units(MODEL, params, ms.scale)))
+    true_re = np.asarray(ms.evaluator.max_real(_model_units(ms.model.law, params, ms.scale)))
     stable = true_re < 0
     ok = np.array([r.status == "ok" for r in ms.records])
     borrowed = np.array([bool(r.borrowed) for r in ms.records])

@@ -15,22 +15,23 @@ STATEFUL, PLAIN = "hoffmann_ostermeyer", "hoffmann_coulomb"
 
 def fit_procedure(path: Path | None = None, applications: int | None = None):
     """``(fits, names, s, max_real_law, label)`` for the Ostermeyer law on ``path``."""
-    from modelgen import registry
     from modelgen.data import default_procedure, open_procedure, scaling
     from modelgen.identify.fit import fit_application
     from modelgen.uq.tasks import law_of, prepared_law
+    from modelgen.workspace import Workspace
 
     path = path or default_procedure()
     proc = open_procedure(path)
     apps = list(proc.applications())[:applications]
-    law = prepared_law(STATEFUL)
+    workspace = Workspace((STATEFUL,))
+    model = workspace.model(STATEFUL)
+    law = prepared_law(workspace, model)
     t0 = time.perf_counter()
     fits = [fit_application(a, law) for a in apps]
     label = f"{len(apps)} applications of {Path(path).name}, fitted in {time.perf_counter() - t0:.1f} s"
-    model = registry.model(STATEFUL)
-    s = scaling.scale_factor(scaling.operating_point(model, "auto")["q"], scaling.reference_power(proc))
+    ev = workspace.evaluator(model)
+    s = scaling.scale_factor(scaling.operating_point(model, ev)["q"], scaling.reference_power(proc))
     names = list(law.params)
-    ev = registry.evaluator(STATEFUL, "auto")
     symbolic_law = law_of(model)
 
     def max_real_law(P):

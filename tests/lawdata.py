@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from modelgen import registry
+from modelgen import load_model
 from modelgen.data import Application
 from modelgen.identify.casadi_law import compiled
 
@@ -58,7 +58,7 @@ def law_procedure(model: str, kind: str, n_apps: int = 8, seed: int = 0, duratio
     first input times this factor (< 1: e.g. a cooler disc after a pause, a transient at the
     start of the application).
     """
-    law = registry.model(model).law
+    law = load_model(model).law
     names = [p.name for p in law.params]
     nominal = {**law.defaults, **(nominal or {})}
     rng = np.random.default_rng(seed)

@@ -173,12 +173,13 @@ def test_an_application_whose_fitted_law_is_itself_unstable_is_never_counted_as_
     growing = [-0.1, 10.0, 0.0736, 0.5, 10.0, 20.0]      # mu' grows on its own: -alpha (beta + |r|) > 0
     raw = np.array([[good], [growing]])                   # (n, P = 1, n_params), model units (s = 1)
     records = [AppRecord("hoffmann_ostermeyer", i + 1, "ok", "") for i in range(2)]
-    step = study._EvaluatorStep("hoffmann_ostermeyer", "auto")
+    model = modelgen.load_model("hoffmann_ostermeyer")
+    step = study._EvaluatorStep(model.evaluator("auto"), "auto")
     params = {k: raw[:, 0, j] for j, k in enumerate(names)}
     nominal = step.max_real(params)
     assert np.all(np.isfinite(nominal)) and nominal[1] > 0   # the model would call it unstable ("squeal")
     values = nominal[:, None].copy()
-    out = study._mark_unstable_laws("hoffmann_ostermeyer", records, nominal, values, raw, np.ones(2), 0, names, step)
+    out = study._mark_unstable_laws(model.law, records, nominal, values, raw, np.ones(2), 0, names, step)
     assert records[0].status == "ok" and out[0] == nominal[0]
     assert records[1].status == "inadmissible" and np.isnan(out[1]) and np.isnan(values[1, 0])
     assert "the fitted law itself is unstable" in records[1].reason and "not brake squeal" in records[1].reason

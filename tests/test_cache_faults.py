@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import tiny_models
-from modelgen import registry, staleness
+from modelgen import staleness
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +40,6 @@ def fresh():
     """Forget everything this process loaded, so the next load reads the cache again."""
     from modelgen import model
 
-    registry.clear()
     model._MEMORY.clear()
 
 

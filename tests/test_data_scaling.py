@@ -62,8 +62,9 @@ def test_reference_values_and_operating_point(law):
     with pytest.raises(UserError):
         reference_power([float("nan")])
     model = modelgen.load_model("hoffmann_ostermeyer")
-    point = operating_point(model, "numpy")
-    eq = model.evaluator("numpy").equilibrium({})
+    ev = model.evaluator("numpy")
+    point = operating_point(model, ev)
+    eq = ev.equilibrium({})
     assert point["inputs"]["F_n"] == pytest.approx(-18.0 * eq["x2"][0], rel=1e-14)
     assert point["inputs"]["v_r"] == 1.0 and point["q"] == pytest.approx(7.5177, rel=1e-4)
     app = type("A", (), {"status": "ok", "normal_force": np.array([100.0, 300.0]),

@@ -97,9 +97,6 @@ def test_disk_brake100_wide_region_complete_or_incomplete(disk_brake):
 
 @pytest.fixture(scope="module")
 def example(tmp_path_factory):
-    from modelgen import registry
-
-    registry.clear()
     return write_example(tmp_path_factory.mktemp("example"))
 
 
@@ -162,9 +159,6 @@ def divergent_model(folder) -> Path:
 
 @pytest.fixture(scope="module")
 def divergent(tmp_path_factory):
-    from modelgen import registry
-
-    registry.clear()
     return divergent_model(tmp_path_factory.mktemp("divergent"))
 
 
@@ -286,12 +280,10 @@ def _in_units(folder, factor) -> dict:
 def test_units_of_the_dofs_change_neither_cea_nor_the_reduced_study(tmp_path):
     """Through model files: the pad in mm (1e-3) or scaled by 200; the full solve and the
     study's reduced model (its POD is taken in the equilibrated coordinates) give the same numbers."""
-    from modelgen import registry
     from modelgen.fe.study import FEStability, FEStudyOptions
 
     out = []
     for k, factor in enumerate((1.0, 1e-3, 200.0)):
-        registry.clear()
         model = modelgen.load_model(_in_units(tmp_path / str(k), factor)["coulomb"])
         full = model.evaluator().solve({"kappa_R": 2.0})[0]
         step = FEStability(model, FEStudyOptions(solver="reduced", map_points=0, checks=1, levels=2, compress=0,

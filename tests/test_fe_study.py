@@ -33,11 +33,8 @@ def procedure(tmp_path_factory):
 def study(files, procedure, tmp_path_factory):
     """The Coulomb example over a speed range, with the circulatory term scaled so that
     part of the procedure is unstable; outputs written."""
-    from modelgen import registry
     from modelgen.report.write import write_outputs
     from modelgen.uq.study import StudyOptions, run_study
-
-    registry.clear()  # other tests load another copy of the example under the same model name
 
     options = StudyOptions(models=(str(files["coulomb"]),), alphas=(0.0, 1.0), n_boot=50, seed=4,
                            fe=FEStudyOptions(values={"kappa_R": 1.5}, ranges={"Omega": RANGE}, map_points=5,

@@ -281,23 +281,33 @@ def test_a_study_whose_every_set_violates_a_validity_condition_names_that_condit
     assert "strip_model: no usable application out of" in err and "(reasons: coefficient at most N ×461)" in err
 
 
-def test_a_model_file_changed_on_disk_is_read_again_by_the_registry(tmp_path):
-    from modelgen import registry
+def test_a_model_file_changed_on_disk_is_read_again_by_the_workspace(tmp_path):
+    import os
 
-    registry.clear()                       # other tests load models of the same name from other folders
+    from modelgen.workspace import Workspace, in_worker
+
     path = write_model(tmp_path, "coulomb.toml", structure())
-    first = registry.model(path)
-    assert registry.model(path) is first and registry.model(str(path)) is first
+    workspace = Workspace((str(path),))
+    first = workspace.model(path)
+    assert workspace.model(path) is first and workspace.model(str(path)) is first
+    sparse = workspace.evaluator(first, "sparse")
+    assert workspace.evaluator(path, "sparse") is sparse
     mechanics = tmp_path / "strip.toml"
+    status = mechanics.stat()
+    os.utime(mechanics, ns=(status.st_atime_ns, status.st_mtime_ns + 10**9))     # touched, same content
+    assert workspace.model(path) is first and workspace.evaluator(path, "sparse") is sparse
     mechanics.write_text(mechanics.read_text().replace('preload = { default = 300.0', 'preload = { default = 310.0'))
-    again = registry.model(path)
+    again = workspace.model(path)
     assert again is not first and again.parameters["preload"] == 310.0 and first.parameters["preload"] == 300.0
-    assert registry.model("strip_model") is again                       # the name follows the new reading
+    assert workspace.model("strip_model") is again                       # the name follows the new reading
+    assert workspace.evaluator(again, "sparse") is not sparse            # built again for the new content
+    assert in_worker(workspace.description) is workspace                 # a task in this process: the same one
+    assert again.loader(str(path)) is again                              # a matrix model's tasks read through it
     values = dict(np.load(tmp_path / "struct.npz"))
     np.savez(tmp_path / "struct.npz", **{**values, "Ks": 2.0 * values["Ks"]})   # a matrix file changes
-    third = registry.model(path)
+    third = workspace.model(path)
     assert third is not again
     region = (-500.0, 500.0, 1.0, 1e5)
-    stiff = registry.evaluator(third, "sparse").max_real({"mu": [0.1]}, region)
+    stiff = workspace.evaluator(third, "sparse").max_real({"mu": [0.1]}, region)
     soft = again.evaluator("sparse").max_real({"mu": [0.1]}, region)
     assert np.isfinite(stiff).all() and np.isfinite(soft).all() and not np.allclose(stiff, soft)

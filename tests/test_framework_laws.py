@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from lawdata import law_procedure, relative_errors, write_procedure
-from modelgen import registry
+from modelgen import load_model
 from modelgen.cli import main
 from modelgen.data import synthesize
 from modelgen.errors import UserError
@@ -27,7 +27,7 @@ RATE_STATE_SPEEDS = (0.3, 0.6, 1.0, 1.6, 2.5)
 @pytest.fixture(scope="module")
 def stribeck():
     apps, truth = law_procedure("hoffmann_stribeck", "stop", n_apps=10, seed=11, duration=12.0)
-    law = prepare(registry.model("hoffmann_stribeck").law)
+    law = prepare(load_model("hoffmann_stribeck").law)
     return apps, truth, law, [fit_application(a, law) for a in apps]
 
 
@@ -35,7 +35,7 @@ def stribeck():
 def ratestate():
     apps, truth = law_procedure("hoffmann_ratestate", "steps", n_apps=10, seed=12, duration=12.0,
                                 speeds=RATE_STATE_SPEEDS, fixed=("v_0",))
-    law = prepare(registry.model("hoffmann_ratestate").law)
+    law = prepare(load_model("hoffmann_ratestate").law)
     return apps, truth, law, [fit_application(a, law) for a in apps]
 
 
@@ -81,7 +81,7 @@ def test_rate_and_state_law_with_unmeasured_state_by_output_error(ratestate):
 
 
 def test_shared_parameter_is_fitted_jointly(tmp_path):
-    law = prepare(registry.model("hoffmann_ratestate").law)
+    law = prepare(load_model("hoffmann_ratestate").law)
     law = type(law)(**{**law.__dict__, "shared": ("D_c",)})
     apps, truth = law_procedure("hoffmann_ratestate", "steps", n_apps=4, seed=13, duration=10.0,
                                 speeds=RATE_STATE_SPEEDS, fixed=("v_0", "D_c"))
@@ -128,7 +128,7 @@ def test_run_on_a_procedure_that_excites_the_law(tmp_path, model, kind, speeds):
     similarity = result["similarity"]
     assert similarity["quantity"] == "v_r" and similarity["s"] == pytest.approx(
         similarity["r_ref_model"] / similarity["p_ref_tribometer_w"])
-    law = registry.model(model).law
+    law = load_model(model).law
     for row in rows:
         if row["status"] == "ok":
             assert row["strategy"] in ("algebraic", "output-error")
@@ -143,7 +143,7 @@ def test_run_with_the_three_dof_mechanics(tmp_path):
     summary, rows = _run(tmp_path, data, "hoffmann_coulomb,hoffmann3_coulomb")
     three = summary["results"]["hoffmann3_coulomb"]
     assert three["n_applications"] == 4
-    ev = registry.evaluator("hoffmann3_coulomb", "numpy")
+    ev = load_model("hoffmann3_coulomb").evaluator("numpy")
     assert ev.n_finite == 6
     for row in rows:
         if row["model"] == "hoffmann3_coulomb" and row["status"] == "ok":

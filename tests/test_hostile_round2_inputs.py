@@ -14,9 +14,12 @@ import numpy as np
 import pytest
 
 from modelgen import paths
+from modelgen.workspace import Workspace
 from modelgen.cli import main
 
 N_APPS, N_SAMPLES = 12, 200
+#: the shipped laws prepared for fitting once for this module
+WORKSPACE = Workspace()
 
 
 def one_line(capsys, argv, status=2) -> str:
@@ -172,7 +175,7 @@ def _coulomb(**changes):
 
     from modelgen.uq.tasks import prepared_law
 
-    return replace(prepared_law("hoffmann_coulomb"), **changes)
+    return replace(prepared_law(WORKSPACE, "hoffmann_coulomb"), **changes)
 
 
 def _api_rows(data, law) -> list[dict]:
@@ -221,7 +224,7 @@ def _ostermeyer(**changes):
 
     from modelgen.uq.tasks import prepared_law
 
-    return replace(prepared_law("hoffmann_ostermeyer"), **changes)
+    return replace(prepared_law(WORKSPACE, "hoffmann_ostermeyer"), **changes)
 
 
 def test_a_declared_coefficient_range_fails_every_application_outside_it(data):

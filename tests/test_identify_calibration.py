@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from modelgen import registry
+from modelgen import load_model
 from modelgen.identify.calibration import (
     Generator,
     calibrate,
@@ -123,7 +123,7 @@ def test_ratestate_output_error_is_calibrated_at_the_law_defaults():
     params = {"mu_0": (0.4, 0.03), "a": (0.012, 0.10), "b": (0.018, 0.10), "D_c": (0.5, 0.10), "v_0": (1.0, 0.0)}
     g = Generator("law", str(models_dir() / "ratestate.toml"), "velocity_steps", params,
                   {"mu_drift": 0.0, "temperature_drift": 0.0}, False, applications=3)
-    cell = calibrate(registry.model("hoffmann_ratestate").law, "output-error", g, range(2), twin=False)
+    cell = calibrate(load_model("hoffmann_ratestate").law, "output-error", g, range(2), twin=False)
     assert cell.n == 6
     assert np.all(cell.median_error() < 0.10)
     z = cell.z("truth")
@@ -157,7 +157,7 @@ def test_unmeasured_states_start_free_by_default():
     from modelgen.identify.calibration import applications
     from modelgen.identify.least_squares import OutputError
 
-    law = dataclasses.replace(prepare(registry.model("hoffmann_ratestate").law), initial_state={})
+    law = dataclasses.replace(prepare(load_model("hoffmann_ratestate").law), initial_state={})
     proc = synth.generate(1, seed=2, law=models_dir() / "ratestate.toml", schedule="velocity_steps",
                           duration=20.0, model_error_on=False)
     est = OutputError(law).fit(applications(proc)[0])
@@ -181,7 +181,7 @@ def test_output_error_on_noise_free_velocity_steps_finds_the_truth():
     apps, truth = law_procedure("hoffmann_ratestate", "steps", n_apps=3, seed=21, duration=12.0,
                                 nominal={"b": -0.006}, speeds=(0.3, 0.6, 1.0, 1.6, 2.5), fixed=("v_0",),
                                 scatter=0.05, noise_scale=0.0)
-    law = prepare(registry.model("hoffmann_ratestate").law)
+    law = prepare(load_model("hoffmann_ratestate").law)
     fits = [fit_application(a, law) for a in apps]
     assert all(f.status == "ok" for f in fits)
     for name, tol in (("mu_0", 1e-3), ("a", 0.015), ("b", 0.03), ("D_c", 0.04)):

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from lawdata import law_procedure, write_procedure
-from modelgen import registry
+from modelgen import load_model
 from modelgen.cli import main
 from modelgen.errors import UserError
 from modelgen.identify.discovery import DiscoveryOptions, discover, discover_procedure, features_of, structure_rows
@@ -28,7 +28,7 @@ def stops():
 
 
 def test_library_is_built_from_the_law(stops):
-    law = registry.model("hoffmann_ostermeyer").law
+    law = load_model("hoffmann_ostermeyer").law
     names, exprs = features_of(law)
     assert names == ["r"] and str(exprs[0]) == "F_n*v_r"
     found = discover(stops[0], law)
@@ -38,7 +38,7 @@ def test_library_is_built_from_the_law(stops):
 
 @pytest.mark.slow
 def test_stop_brakings_reveal_the_ostermeyer_structure(stops):
-    law = registry.model("hoffmann_ostermeyer").law
+    law = load_model("hoffmann_ostermeyer").law
     found = [discover(a, law) for a in stops]
     share = np.mean([d.matches_law for d in found])
     assert share >= 0.7, [d.terms for d in found]            # measured 0.8-0.9 on these procedures
@@ -62,7 +62,7 @@ def modulated(stops):
 
 @pytest.mark.slow
 def test_pooling_recovers_the_law_where_single_applications_cannot(modulated):
-    law = registry.model("hoffmann_ostermeyer").law
+    law = load_model("hoffmann_ostermeyer").law
     found = discover_procedure(modulated, law)
     assert np.mean([d.own_matches_law for d in found]) <= 0.5      # measured 0.2: the cycle defeats one record
     assert found.matches_law and all(d.matches_law and d.in_pool for d in found)
@@ -111,7 +111,7 @@ def test_fit_discover_writes_terms_per_application(stops, tmp_path):
     assert len(terms) == 40
     assert {r["term"] for r in terms if r["in_structure"] == "True"} == {"mu", "T_p", "mu*r", "1", "r"}
     assert main(["fit", "--out", str(tmp_path), "--discover", "--discover-pool", "blocks"]) == 2
-    alone = discover_procedure(stops[:3], registry.model("hoffmann_ostermeyer").law, settings={"pool": "none"})
+    alone = discover_procedure(stops[:3], load_model("hoffmann_ostermeyer").law, settings={"pool": "none"})
     assert alone.structure == {} and all(d.source == {"mu": "application", "T_p": "application"} for d in alone)
 
 
@@ -128,7 +128,7 @@ def test_negative_control_a_stribeck_truth_is_outside_the_library(tmp_path):
     law = str(Path(modelgen.__file__).parent / "models" / "stribeck.toml")
     path = tmp_path / "stribeck.parquet"
     synthesize(path, n_applications=16, seed=1, law=law, scatter=0.1, schedule="stops", duration=12.0)
-    found = discover_procedure(open_procedure(path), registry.model("hoffmann_ostermeyer").law)
+    found = discover_procedure(open_procedure(path), load_model("hoffmann_ostermeyer").law)
     assert found.structure["mu"].n_applications == 16
     assert found.found("mu") is None and found.matches_law is None
     assert "outside the library" in found.notes["mu"]

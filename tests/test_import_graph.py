@@ -57,3 +57,46 @@ def test_no_model_kind_switch_outside_the_two_model_implementations():
     found = [f"{p.relative_to(root)}:{n}" for p in sorted(root.rglob("*.py")) if p not in allowed
              for n, line in enumerate(p.read_text().splitlines(), 1) if switch.search(line)]
     assert found == []
+
+
+walk_spec = importlib.util.spec_from_file_location("options_walk", ROOT / "benchmarks" / "options_walk.py")
+options_walk = importlib.util.module_from_spec(walk_spec)
+sys.modules.setdefault("options_walk", options_walk)
+walk_spec.loader.exec_module(options_walk)
+
+
+def test_the_options_of_run_study_climb_at_most_three_times_and_are_not_looked_up_by_name():
+    """The static walk of ``options`` from run_study (benchmarks/options_walk.py) goes back up a
+    layer at most MAX_CLIMBS times; it is a real walk (through the loading, the data, the
+    identification, the statistics and the add-ons) and meets one lookup, the study's
+    evaluators built in its workspace, and no registry."""
+    calls = options_walk.Walk().run()
+    n = options_walk.counts(calls)
+    assert n["climbs"] <= options_walk.MAX_CLIMBS, [c for c in calls if c.climb]
+    assert n["moves"] >= 10 and n["modules"] >= 8 and n["calls"] >= 30
+    callees = {c.callee for c in calls}
+    assert {"modelgen.uq.addons:run_addons", "modelgen.data.read:open_procedure",
+            "modelgen.identify.fit:fit_procedure", "modelgen.uq.bootstrap:bootstrap_p_stable"} <= callees
+    assert not any(c.callee.startswith("modelgen.registry:") for c in calls)
+    assert n["lookups"] == 1 and "modelgen.workspace:Workspace.evaluator" in callees
+
+
+def test_the_walk_counts_a_planted_climb_and_not_a_return(tmp_path):
+    pkg = tmp_path / "modelgen"
+    for sub in ("uq", "data", "report"):
+        (pkg / sub).mkdir(parents=True)
+        (pkg / sub / "__init__.py").write_text("")
+    (pkg / "__init__.py").write_text("")
+    (pkg / "uq" / "study.py").write_text(
+        "from dataclasses import replace\nfrom ..data import low\nfrom ..report import draw\n\n\n"
+        "def run_study(options):\n    level = low.level(options.backend)      # down, and its return\n"
+        "    opts = replace(options, seed=level)\n    _inner(opts, level)\n    unrelated(level)\n\n\n"
+        "def _inner(opts, other):\n    draw.figure(style=opts.style)          # up a layer\n\n\n"
+        "def unrelated(x):\n    draw.figure(x)\n")
+    (pkg / "data" / "low.py").write_text("def level(backend):\n    return 1\n")
+    (pkg / "report" / "draw.py").write_text("def figure(style=None):\n    return style\n")
+    calls = options_walk.Walk(pkg).run()
+    assert [(c.caller, c.callee, c.carried, c.move, c.climb) for c in calls] == [
+        ("modelgen.uq.study:run_study", "modelgen.data.low:level", ("backend",), True, False),
+        ("modelgen.uq.study:run_study", "modelgen.uq.study:_inner", ("opts",), False, False),
+        ("modelgen.uq.study:_inner", "modelgen.report.draw:figure", ("style",), True, True)]

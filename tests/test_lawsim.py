@@ -210,13 +210,13 @@ def test_undeclared_sign_is_fitted_through_zero():
     negative (a log transform kept it positive whatever the data)."""
     from lawdata import law_procedure
 
-    from modelgen import registry
+    from modelgen import load_model
     from modelgen.identify.fit import fit_application, prepare
 
     apps, truth = law_procedure("hoffmann_ratestate", "steps", n_apps=3, seed=21, duration=12.0,
                                 nominal={"b": -0.006}, speeds=(0.3, 0.6, 1.0, 1.6, 2.5), fixed=("v_0",),
                                 scatter=0.05)
-    law = prepare(registry.model("hoffmann_ratestate").law)
+    law = prepare(load_model("hoffmann_ratestate").law)
     assert law.defaults["b"] > 0 and "b" not in law.signs and law.signs["a"] == 1
     fits = [fit_application(a, law) for a in apps]
     assert all(f.status == "ok" for f in fits)

@@ -43,10 +43,10 @@ def test_no_worker_means_drawing_here():
 
 
 def test_model_equations_are_read_back_from_the_cache_and_a_bad_entry_is_printed_again():
-    from modelgen import registry
+    from modelgen import load_model
     from modelgen.report import equations
 
-    model = registry.model("hoffmann_coulomb")
+    model = load_model("hoffmann_coulomb")
     printed = equations._symbolic_equations(model)
     assert equations.model_equations(model) == printed
     path = equations._cache_file(model)

@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import tiny_models
-from modelgen import paths, registry
+from modelgen import paths
 from modelgen.cli import main
 from modelgen.errors import ModelFileError
 from modelgen.symbolic import expressions
@@ -115,7 +115,6 @@ REFUSED = [
 @pytest.fixture
 def tiny(tmp_path):
     tiny_models.write(tmp_path)
-    registry.clear()
     return tmp_path
 
 
@@ -147,7 +146,6 @@ def test_a_fifo_model_file_does_not_hang(tiny, capsys):
 def _eigenvalues(model_path):
     import modelgen
 
-    registry.clear()
     return modelgen.load_model(model_path).evaluator("numpy").eigenvalues({})[0]
 
 
@@ -168,7 +166,6 @@ def test_full_width_name_is_the_same_parameter_as_ascii(tiny):
     tiny_models.patch(tiny, "block.toml", 'mass = "m"', 'mass = "\uff4d"')
     import modelgen
 
-    registry.clear()
     model = modelgen.load_model(tiny / "model.toml")
     assert "m" in model.parameters and "\uff4d" not in model.parameters
     np.testing.assert_allclose(_eigenvalues(tiny / "model.toml"), reference, rtol=1e-14)
@@ -202,7 +199,6 @@ def test_model_named_mg_compiles_beside_the_kernel(tmp_path):
     import modelgen
 
     tiny_models.write(tmp_path, name="mg")
-    registry.clear()
     model = modelgen.load_model(tmp_path / "model.toml")
     c = model.evaluator("c")
     assert c.compiled
@@ -265,11 +261,14 @@ def test_two_models_of_one_name_are_never_confused(tiny):
     """A user file named like a model loaded before is refused by bare name, not silently swapped."""
     from modelgen.errors import UserError
 
-    registry.clear()
-    shipped = registry.model("hoffmann_coulomb")
+    from modelgen.workspace import Workspace
+
+    workspace = Workspace()
+    shipped = workspace.model("hoffmann_coulomb")
     tiny_models.patch(tiny, "model.toml", 'name = "block_coulomb"', 'name = "hoffmann_coulomb"')
-    user = registry.model(tiny / "model.toml")
-    assert user is not shipped and registry.model(tiny / "model.toml") is user
+    user = workspace.model(tiny / "model.toml")
+    assert user is not shipped and workspace.model(tiny / "model.toml") is user
     with pytest.raises(UserError, match="two different models named 'hoffmann_coulomb'"):
-        registry.model("hoffmann_coulomb")
-    registry.clear()
+        workspace.model("hoffmann_coulomb")
+    assert workspace.model(paths.models_dir() / "hoffmann_coulomb.toml") is not user   # by path: never ambiguous
+    assert Workspace().model("hoffmann_coulomb").path == shipped.path    # another study's workspace is its own

@@ -45,7 +45,7 @@ def test_steady_coefficient_is_the_laws_steady_state_at_the_operating_point():
     ev = model.evaluator("numpy")
     params = {"alpha": np.array([0.1, 0.2]), "beta": np.array([10.0, 14.0]), "gamma": np.array([0.0736, 0.09]),
               "delta": np.array([0.5, 0.4]), "epsilon": np.array([10.0, 7.0]), "T0": np.array([20.0, 30.0])}
-    mu0 = operating.steady_coefficient("hoffmann_ostermeyer", params, "numpy")
+    mu0 = operating.steady_coefficient(model, params, ev)
     eq = ev.equilibrium(params)
     np.testing.assert_allclose(mu0, eq["mu"], rtol=1e-12)
     r = model.parameters["k2"] * -eq["x2"] * model.parameters["v_belt"]              # |F_n v_r| at rest
@@ -53,7 +53,8 @@ def test_steady_coefficient_is_the_laws_steady_state_at_the_operating_point():
     np.testing.assert_allclose(mu0, closed, rtol=1e-10)
     assert mu0[0] == pytest.approx(0.3999, abs=1e-4)                                  # the law file's comment
     # a constant law: the coefficient is its parameter
-    np.testing.assert_allclose(operating.steady_coefficient("hoffmann_coulomb", {"mu": np.array([0.3, 0.45])}),
+    np.testing.assert_allclose(operating.steady_coefficient(modelgen.load_model("hoffmann_coulomb"),
+                                                            {"mu": np.array([0.3, 0.45])}),
                                [0.3, 0.45])
 
 
@@ -67,7 +68,7 @@ def test_slow_friction_dynamics_tend_to_the_constant_law_at_mu0():
     gamma = np.linspace(0.06, 0.09, 9)
     params = {"alpha": np.full(9, 0.1), "beta": np.full(9, 10.0), "gamma": gamma, "delta": np.full(9, 0.5),
               "epsilon": np.full(9, 10.0), "T0": np.full(9, 20.0)}
-    mu0 = operating.steady_coefficient("hoffmann_ostermeyer", params, "numpy")
+    mu0 = operating.steady_coefficient(model, params, ev)
     frozen = coulomb.max_real({"mu": mu0})
     slow = ev.max_real(scaling.to_model_units(params, 1.0, law, time_factor=1e-4))
     assert np.any(frozen > 0) and np.any(frozen < 0)
@@ -158,7 +159,7 @@ def test_extremes_objective_reproduces_the_grid_refits(tiny):
     result = run_study(tiny, options=StudyOptions(n_boot=20, operating_point="per-application",
                                                   identification_draws=0, sweeps=False))
     for ms in result.models.values():
-        objective, reason = checks.refit_objective(ms, ms.scale, "auto")
+        objective, reason = checks.refit_objective(ms, ms.scale)
         assert objective is not None, reason
         # applications borrowing from the population have no band and no refit data
         apps = np.array([i for i in np.flatnonzero(np.isfinite(ms.nominal)) if not ms.records[i].borrowed])
@@ -207,7 +208,7 @@ def test_physical_time_scale_is_the_mode_frequency_over_the_brake_frequency(tiny
     mode = sweep["frozen_limit"]["mode_frequency_hz"]
     assert phys["factor"] == pytest.approx(mode / 2500.0, rel=1e-12)
     assert phys["factor_band"] == pytest.approx([mode / 16000.0, mode / 1000.0], rel=1e-12)
-    again = operating.time_scale_sweep(ms, ms.scale, "auto", factors=(phys["factor"], 1.0))
+    again = operating.time_scale_sweep(ms, ms.scale, factors=(phys["factor"], 1.0))
     assert phys["p_stable"] == pytest.approx(again["p_stable"][0], abs=1e-12)
     # a brake squealing at kHz sees the friction state frozen
     assert phys["p_stable"] == pytest.approx(sweep["frozen_limit"]["p_stable"], abs=0.05)

@@ -13,14 +13,14 @@ import numpy as np
 
 from conftest import FITS
 from lawdata import law_procedure
-from modelgen import registry
+from modelgen import load_model
 from modelgen.identify.fit import fit_application, prepare
 from modelgen.model import shipped_models
 
 
 def _fit_every_shipped_law():
     for name in shipped_models():
-        law = prepare(registry.model(name).law)
+        law = prepare(load_model(name).law)
         kind, speeds = ("steps", (0.5, 1.0, 2.0)) if law.states and law.inputs == ("v_r",) else ("stop", (3.0, 6.0))
         apps, _ = law_procedure(name, kind, n_apps=2, seed=5, duration=8.0, speeds=speeds)
         for app in apps:
@@ -38,7 +38,7 @@ def test_no_ok_fit_has_a_nan_parameter():
     assert {status for _, status, _, _ in FITS} <= {"ok", "non-identifiable", "inadmissible", "failed"}
     bounds = {}
     for name in shipped_models():
-        law = registry.model(name).law
+        law = load_model(name).law
         bounds[law.name] = law.admissible.get("bounds", {})
     outside = [(law, params) for law, status, params, _ in FITS if status == "ok" and law in bounds
                and any(not lo <= params.get(p, lo) <= hi for p, (lo, hi) in bounds[law].items())]

@@ -95,11 +95,11 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     from ..uq.tasks import warm_worker
     from ..report.pool import FigurePool
     from ..report.write import summary_json, write_outputs
-    from .. import registry
     from ..runtime.executor import make_executor
     from ..uq.operating import check_declarations
     from ..runtime.progress import Stages
     from ..uq.study import StudyOptions, check_matrix_options, run_study
+    from ..workspace import Workspace
 
     # every argument is checked before any work: options, models, columns, output folder, scheduler
     names = opt.parse_models(models)
@@ -112,8 +112,9 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     if not isinstance(data, str | type(None)):
         column_map = None
     fe = _fe_options(assignments, ranges, fe_solver, fe_checks, fe_map)
-    loaded = opt.load_models(names)
-    check_declarations([registry.model(given) for given in loaded.values()], operating_point)
+    workspace = Workspace(names, backend)          # the study's models, evaluators and prepared laws
+    loaded = {name: workspace.model(given) for name, given in opt.load_models(names, workspace).items()}
+    check_declarations(list(loaded.values()), operating_point)
     fit_options = {"refine": True} if refine else {}
     if fit_strategy != "auto":
         fit_options["strategy"] = fit_strategy
@@ -123,15 +124,15 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
                            block_length=block_length, operating_point=operating_point, extremes_check=extremes_check,
                            identification_draws=identification_draws, sweeps=sweeps, fe=fe,
                            brake_frequency=brake_frequency)
-    check_matrix_options({name: registry.model(given) for name, given in loaded.items()}, options)
+    check_matrix_options(loaded, options)
     if fit_strategy != "auto":   # a strategy a law cannot meet: one line before any work
         from ..identify.fit import FitOptions, choose_strategy
         from ..uq.tasks import prepared_law
 
-        for name in loaded:
-            choose_strategy(prepared_law(name), FitOptions(strategy=fit_strategy))
+        for model in loaded.values():
+            choose_strategy(prepared_law(workspace, model), FitOptions(strategy=fit_strategy))
     stages = Stages(quiet=quiet)
-    inputs = [("--data", d) for d in given_data] + [("--models", given) for given in loaded.values()]
+    inputs = [("--data", d) for d in given_data] + [("--models", given) for given in workspace.sources]
     # local fit workers start now (imports; the built-in procedure if the cache lacks it) while this
     # process prepares the models and reads the data, the figure workers once the fits are done (the
     # statistics that follow run in this process); with the fits in this process or on a cluster,
@@ -145,12 +146,12 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
             if data is None:   # the built-in procedure, when not cached: made in a worker meanwhile
                 prefetch_default_procedure(executor.submit)
             executor.warm(warm_worker)
-            result = run_study(data, column_map, options, executor, stages)
+            result = run_study(data, column_map, options, executor, stages, workspace)
         figure_pool.start()
         with stages.stage("report"):
             result.summary["provenance"]["timings"] = stages.timings
-            write_outputs(result, staging.path, lambda: {n: model_equations(registry.model(n)) for n in result.models},
-                          pool=figure_pool)
+            equations = lambda: {n: model_equations(ms.model) for n, ms in result.models.items()}  # noqa: E731
+            write_outputs(result, staging.path, equations, pool=figure_pool)
         stages.timings["total"] = stages.total()
         stages.cpu["total"] = time.process_time()
         result.summary["provenance"]["cpu_timings"] = stages.cpu

@@ -128,15 +128,14 @@ def reference_value(per_application) -> float:
 
 
 @functools.singledispatch
-def operating_point(model, backend: str = "auto") -> dict:
+def operating_point(model, evaluator=None) -> dict:
     """The model's operating point at its default parameters.
 
     Returns ``{"inputs": contact quantity -> value, "q": matched quantity there}`` from the
-    mechanics' ``[operating_point]`` at the steady state of the evaluator.
+    mechanics' ``[operating_point]`` at the steady state of the model's ``evaluator`` (None:
+    one built for this call, ``model.evaluator()``).
     """
     import sympy
-
-    from .. import registry
 
     symbolic = model.symbolic
     law = symbolic.friction_law
@@ -148,7 +147,7 @@ def operating_point(model, backend: str = "auto") -> dict:
     if missing:
         raise UserError(f"key 'operating_point.quantities': the law uses {missing[0]!r}, which the operating "
                         f"point does not list", source=str(model.spec.mechanics.path))
-    eq = registry.evaluator(model, backend).equilibrium({})
+    eq = (evaluator if evaluator is not None else model.evaluator()).equilibrium({})
     namespace = {f"{name}_0": float(np.asarray(value).ravel()[0]) for name, value in eq.items()}
     namespace.update(model.parameters)
     inputs = {}
@@ -163,7 +162,7 @@ def operating_point(model, backend: str = "auto") -> dict:
 
 
 @operating_point.register
-def _matrix_operating_point(model: FEModel, backend: str = "auto") -> dict:
+def _matrix_operating_point(model: FEModel, evaluator=None) -> dict:
     """:func:`operating_point` of a matrix model: its ``[contact]`` operating values at the
     default parameters (with the steady coefficient they imply)."""
     from ..fe.evaluator import operating_values

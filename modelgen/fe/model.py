@@ -31,7 +31,8 @@ class FEModel:
         self.system = MatrixSystem(spec)
         self.region = spec.mechanics.region
         #: ``loader(path)`` -> this model again, in a worker process (picklable by reference):
-        #: reads the files; the registry replaces it by its own, which reads them once per process
+        #: reads the files; a workspace replaces it by its own (:class:`modelgen.workspace.Loader`), which
+        #: reads them once per worker process
         self.loader = load_fe_model
 
     def __repr__(self) -> str:

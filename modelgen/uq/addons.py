@@ -44,7 +44,7 @@ def run_addons(studies: dict, sims: dict, options, stages: Stages) -> dict:
         else:
             _checks(ms, k, options, stages)
     symbolic = {name: ms for name, ms in studies.items() if ms.fe is None}
-    frozen = _frozen_limits(symbolic, options.backend)
+    frozen = _frozen_limits(symbolic)
     for name, ms in studies.items():
         if name in sims:
             ms.columns["scale_factor"] = np.where(np.isfinite(ms.nominal), _scale(ms), np.nan)
@@ -55,7 +55,7 @@ def run_addons(studies: dict, sims: dict, options, stages: Stages) -> dict:
     if options.sweeps:
         with stages.stage("sweeps"):
             for name in symbolic:
-                _sweeps(symbolic, name, sims.get(name), frozen.get(name, Frozen()), options.backend,
+                _sweeps(symbolic, name, sims.get(name), frozen.get(name, Frozen()),
                         _brake_frequency(symbolic[name], options))
     return {"decomposition": _decomposition(symbolic, frozen, sims, options), "frozen": frozen}
 
@@ -83,7 +83,7 @@ def _checks(ms, index: int, options, stages: Stages) -> None:
     envelopes = None
     if options.extremes_check:
         with stages.stage(f"extremes check {ms.label}"):
-            entry, check = checks.extremes_check(ms, s, options.backend)
+            entry, check = checks.extremes_check(ms, s)
             ms.summary["fuzzy"]["extremes_check"] = entry
             if check is not None:
                 envelopes = (check.lower, check.upper)
@@ -91,7 +91,7 @@ def _checks(ms, index: int, options, stages: Stages) -> None:
         with stages.stage(f"identification uncertainty {ms.label}"):
             if envelopes is None:
                 envelopes = ms.grid.envelope(np.where(np.isfinite(ms.nominal)[:, None], ms.values, np.nan))
-            entry, columns = checks.identification(ms, s, options.backend, (int(options.seed), 0x1D, index),
+            entry, columns = checks.identification(ms, s, (int(options.seed), 0x1D, index),
                                                    options.identification_draws, *envelopes)
             ms.summary["identification"] = entry
             ms.columns.update(columns)
@@ -99,27 +99,27 @@ def _checks(ms, index: int, options, stages: Stages) -> None:
             from .pooled import stability_probabilities
 
             with stages.stage(f"P(stable | data) {ms.label}"):
-                entry, columns = stability_probabilities(ms, s, options.backend, (int(options.seed), 0x9B, index),
+                entry, columns = stability_probabilities(ms, s, (int(options.seed), 0x9B, index),
                                                          options.identification_draws)
                 ms.summary["pooling"].update(entry)
                 ms.columns.update(columns)
 
 
-def _sweeps(studies: dict, name: str, sim, frozen: Frozen, backend: str,
+def _sweeps(studies: dict, name: str, sim, frozen: Frozen,
             brake_frequency: tuple[float | None, str] = (None, "")) -> None:
     ms = studies[name]
     if sim is not None:
-        ms.summary["reference_sensitivity"] = operating.reference_sweep(ms, sim, backend)
-    sweep = operating.time_scale_sweep(ms, _scale(ms), backend, frozen.max_re, _frozen_source(studies, name, frozen))
+        ms.summary["reference_sensitivity"] = operating.reference_sweep(ms, sim)
+    sweep = operating.time_scale_sweep(ms, _scale(ms), frozen.max_re, _frozen_source(studies, name, frozen))
     if sweep.get("available") and sweep.get("frozen_limit") is None:
         sweep["frozen_limit_reason"] = frozen.reason
     elif sweep.get("available"):
-        freq = decomposition.dominant_frequency(studies[frozen.plain], frozen.mu0, backend)
+        freq = decomposition.dominant_frequency(studies[frozen.plain], frozen.mu0)
         freq = freq[np.isfinite(freq) & np.isfinite(ms.nominal)]
         mode = float(np.median(freq)) if freq.size else None
         sweep["frozen_limit"]["mode_frequency_hz"] = mode
         brake_hz, source = brake_frequency
-        sweep["physical_time_scale"] = operating.physical_time_scale(ms, _scale(ms), backend, mode, brake_hz, source)
+        sweep["physical_time_scale"] = operating.physical_time_scale(ms, _scale(ms), mode, brake_hz, source)
     ms.summary["time_scale_sweep"] = sweep
 
 
@@ -142,19 +142,16 @@ def plain_and_rich(studies: dict) -> tuple[str | None, str | None]:
     return (plain[0] if plain else None), (rich[0] if rich else None)
 
 
-def _frozen_limits(studies: dict, backend: str) -> dict:
+def _frozen_limits(studies: dict) -> dict:
     """Every model with states -> :class:`Frozen` from the first constant law that allows it."""
-    from .. import registry
-
-    plains = [n for n, ms in studies.items()
-              if decomposition.constant_coefficient_parameter(registry.model(ms.source or n)) is not None]
+    plains = [n for n, ms in studies.items() if decomposition.constant_coefficient_parameter(ms.model) is not None]
     out = {}
     for name, ms in studies.items():
         if ms.n_law_states() == 0:
             continue
         out[name] = Frozen(reason="no constant-coefficient model in the study")
         for plain in plains:
-            max_re, mu0, reason = decomposition.frozen_limit(studies[plain], ms, backend)
+            max_re, mu0, reason = decomposition.frozen_limit(studies[plain], ms)
             out[name] = Frozen(max_re, mu0, plain if max_re is not None else "", reason)
             if max_re is not None:
                 break
@@ -172,34 +169,29 @@ def _decomposition(studies: dict, frozen: dict, sims: dict, options) -> dict | N
     plain, rich = plain_and_rich(studies)
     if plain is None or rich is None:
         return None
-    backend = options.backend
     f = frozen.get(rich, Frozen())
     if f.max_re is None or f.plain != plain:
-        max_re, _, reason = decomposition.frozen_limit(studies[plain], studies[rich], backend)
+        max_re, _, reason = decomposition.frozen_limit(studies[plain], studies[rich])
     else:
         max_re, reason = f.max_re, ""
-    own = _own_level_limit(studies[plain], studies[rich], sims.get(rich), backend) if max_re is not None else None
+    own = _own_level_limit(studies[plain], studies[rich], sims.get(rich)) if max_re is not None else None
     ms = studies[rich]
     return decomposition.decompose(studies[plain], ms, max_re, reason, own_level=own,
                                    block_length=float(ms.summary.get("bootstrap", {}).get("block_length", 1.0)),
                                    seed=options.seed, level=options.ci_level)
 
 
-def _own_level_limit(plain, rich, sim, backend: str) -> np.ndarray | None:
+def _own_level_limit(plain, rich, sim) -> np.ndarray | None:
     """The constant law at ``rich``'s ``mu_0`` with every application's law read at its own
     load-speed level (similarity factor ``q_model / q_i``); None when the law needs no map
     (then there is no similarity part) or the study already maps per application."""
     from ..data import scaling
-    from .tasks import law_of
 
     if sim is None or sim.q_model is None or sim.choice == "per-application":
         return None
     with np.errstate(divide="ignore", invalid="ignore"):
         s = np.where(np.isfinite(sim.q_applications) & (sim.q_applications > 0),
                      sim.q_model / sim.q_applications, np.nan)
-    from .. import registry
-
-    law = law_of(registry.model(rich.source or rich.name))
-    params = scaling.to_model_units(operating.nominal_parameters(rich), s, law)
-    max_re, _, _ = decomposition.frozen_limit(plain, rich, backend, params_model=params)
+    params = scaling.to_model_units(operating.nominal_parameters(rich), s, rich.model.law)
+    max_re, _, _ = decomposition.frozen_limit(plain, rich, params_model=params)
     return max_re

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import registry
 from . import extremes, propagation
 
 #: draws per application of the identification-uncertainty propagation (0 = off)
@@ -31,7 +30,7 @@ DEFAULT_DRAWS = propagation.DEFAULT_DRAWS
 
 
 def _law(ms):
-    return registry.model(ms.source or ms.name).law
+    return ms.model.law
 
 
 def _unit_factors(ms, s: np.ndarray) -> np.ndarray:
@@ -44,9 +43,9 @@ def _unit_factors(ms, s: np.ndarray) -> np.ndarray:
                             for k in ms.parameter_names])
 
 
-def _max_real_model_units(ms, backend: str):
+def _max_real_model_units(ms):
     """``max_real(P (N, p) in model units) -> (N,)`` of the model's evaluator."""
-    ev = registry.evaluator(ms.source or ms.name, backend)
+    ev = ms.evaluator
     names = ms.parameter_names
 
     def max_real(P):
@@ -98,7 +97,7 @@ class _Carrier:
         self.params = dict.fromkeys(range(n_params))
 
 
-def refit_objective(ms, s: np.ndarray, backend: str):
+def refit_objective(ms, s: np.ndarray):
     """``objective(apps (K,), shifts (K, dim)) -> max Re (K,)`` of the law refitted to each
     application's data shifted on its band outputs (model units, the study's evaluator), or
     ``(None, reason)`` when the fits carry no refit data. ``s`` (n,): scale factors."""
@@ -110,7 +109,7 @@ def refit_objective(ms, s: np.ndarray, backend: str):
     if batched.kind is None:
         return None, "the fits' refit data are of different kinds: grid only"
     factors = _unit_factors(ms, s)
-    max_real = _max_real_model_units(ms, backend)
+    max_real = _max_real_model_units(ms)
 
     def objective(apps, shifts):
         apps = np.asarray(apps, dtype=np.int64).ravel()
@@ -127,12 +126,12 @@ def refit_objective(ms, s: np.ndarray, backend: str):
     return objective, ""
 
 
-def extremes_check(ms, s: np.ndarray, backend: str) -> tuple[dict, extremes.ExtremesCheck | None]:
+def extremes_check(ms, s: np.ndarray) -> tuple[dict, extremes.ExtremesCheck | None]:
     """``results.MODEL.fuzzy.extremes_check`` and the refined envelopes (or None when skipped).
 
     ``ms``: the :class:`~.study.ModelStudy` (values on its grid); ``s`` (n,): scale factors.
     """
-    objective, reason = refit_objective(ms, s, backend)
+    objective, reason = refit_objective(ms, s)
     if objective is None:
         return {"run": False, "reason": reason}, None
     usable = np.isfinite(ms.nominal)
@@ -151,7 +150,7 @@ def extremes_check(ms, s: np.ndarray, backend: str) -> tuple[dict, extremes.Extr
 
 
 # ----------------------------------------------------------------------------- identification
-def identification(ms, s: np.ndarray, backend: str, seed, n_draws: int = DEFAULT_DRAWS,
+def identification(ms, s: np.ndarray, seed, n_draws: int = DEFAULT_DRAWS,
                    band_lower=None, band_upper=None) -> tuple[dict, dict]:
     """``results.MODEL.identification`` and its applications.csv columns (name -> (n,)).
 
@@ -180,7 +179,7 @@ def identification(ms, s: np.ndarray, backend: str, seed, n_draws: int = DEFAULT
     factors = _unit_factors(ms, np.where(np.isfinite(s), s, 1.0))
     mean_m = mean * factors
     cov_m = cov * factors[:, :, None] * factors[:, None, :]
-    max_real = _max_real_model_units(ms, backend)
+    max_real = _max_real_model_units(ms)
     sd_lin, _, nominal = propagation.linearised(max_real, mean_m, cov_m)
     positive = np.all(mean_m[has] > 0, axis=0)
     result = propagation.sampled(max_real, mean_m, cov_m, n_draws=n_draws, seed=seed, log_mask=positive)

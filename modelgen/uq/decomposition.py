@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import registry
 from . import cdf
 from .operating import steady_coefficient
 
@@ -49,31 +48,30 @@ def same_mechanics(a, b) -> bool:
     return all(a.parameters.get(k) == b.parameters.get(k) for k in names)
 
 
-def dominant_frequency(plain, mu0, backend: str) -> np.ndarray:
+def dominant_frequency(plain, mu0) -> np.ndarray:
     """Frequency (Hz, (n,)) of the eigenvalue with the largest real part of the constant-law
     study ``plain``'s model at the coefficients ``mu0`` (n,); NaN where not evaluated."""
-    pm = registry.model(plain.source or plain.name)
-    coefficient = constant_coefficient_parameter(pm)
+    coefficient = constant_coefficient_parameter(plain.model)
     out = np.full(np.size(mu0), np.nan)
     ok = np.isfinite(mu0)
     if coefficient is not None and ok.any():
-        freq, _ = registry.evaluator(plain.source or plain.name, backend).modes({coefficient: np.asarray(mu0)[ok]})
+        freq, _ = plain.evaluator.modes({coefficient: np.asarray(mu0)[ok]})
         out[ok] = np.asarray(freq, dtype=np.float64)[:, 0]
     return out
 
 
-def frozen_limit(plain, rich, backend: str, params_model: dict | None = None
+def frozen_limit(plain, rich, params_model: dict | None = None
                  ) -> tuple[np.ndarray | None, np.ndarray | None, str]:
     """max Re (n,) of the constant-coefficient study ``plain``'s model at ``rich``'s ``mu_0``.
 
-    ``plain``/``rich``: :class:`~.study.ModelStudy` of the constant and the dynamic law;
+    ``plain``/``rich``: :class:`~.study.ModelStudy` of the constant and the dynamic law (each
+    with its model and evaluator);
     ``params_model``: ``rich``'s law parameters in model units to use instead of its own
     (name -> (n,)), e.g. mapped with another similarity factor.
     Returns ``(max_re (n,), mu_0 (n,), reason)`` over ``rich``'s applications (NaN where
     ``rich`` has no usable law), or ``(None, None, reason)`` when the pair does not allow it.
     """
-    pm = registry.model(plain.source or plain.name)
-    rm = registry.model(rich.source or rich.name)
+    pm, rm = plain.model, rich.model
     coefficient = constant_coefficient_parameter(pm)
     if coefficient is None:
         return None, None, f"the law of {pm.name} is not a constant coefficient"
@@ -85,13 +83,12 @@ def frozen_limit(plain, rich, backend: str, params_model: dict | None = None
     if usable.any():
         source = rich.params_model if params_model is None else params_model
         params = {k: np.asarray(v, dtype=np.float64)[usable] for k, v in source.items()}
-        mu0[usable] = steady_coefficient(rich.source or rich.name, params, backend)
+        mu0[usable] = steady_coefficient(rm, params, rich.evaluator)
         ok = usable & np.isfinite(mu0)
         if ok.any():
             others = {k: np.full(int(ok.sum()), v) for k, v in pm.parameters.items()
                       if k in {str(p) for p in pm.law.params} and k != coefficient}
-            ev = registry.evaluator(plain.source or plain.name, backend)
-            out[ok] = np.asarray(ev.max_real({**others, coefficient: mu0[ok]}), dtype=np.float64)
+            out[ok] = np.asarray(plain.evaluator.max_real({**others, coefficient: mu0[ok]}), dtype=np.float64)
     return out, mu0, ""
 
 

@@ -34,7 +34,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import registry
 from ..errors import UserError
 from . import cdf
 
@@ -88,7 +87,7 @@ def check_declarations(models, choice: str) -> None:
                             "--operating-point model)", source=str(law.path))
 
 
-def similarity(apps, model, backend: str, choice: str = DEFAULT_CHOICE) -> Similarity:
+def similarity(apps, model, evaluator, choice: str = DEFAULT_CHOICE) -> Similarity:
     """The map of ``model``'s law for the applications ``apps`` (procedure order) under ``choice``.
 
     ``median`` and ``per-application`` need the law's ``[similarity]`` and the mechanics'
@@ -103,7 +102,7 @@ def similarity(apps, model, backend: str, choice: str = DEFAULT_CHOICE) -> Simil
     if choice == "model" and law.similarity is None:
         return Similarity(choice, np.ones(n), None, np.full(n, np.nan), None, _entry_model_only(model))
     sim = scaling.require_similarity(law)
-    point = scaling.operating_point(model, backend)
+    point = scaling.operating_point(model, evaluator)
     quantity = scaling.matched_quantity(law)
     q_apps = np.array([scaling.application_quantity(a, law, quantity) for a in apps], dtype=np.float64)
     q_median = scaling.reference_value(q_apps)
@@ -163,17 +162,18 @@ def _description(choice, text, model, q_model, q_median, s_median, s, mapped) ->
 
 
 # ----------------------------------------------------------------------------- steady coefficient
-def steady_coefficient(model_name: str, params: dict, backend: str = "auto") -> np.ndarray:
+def steady_coefficient(model, params: dict, evaluator=None) -> np.ndarray:
     """The law's coefficient of friction at the model's steady state, ``mu_0`` (N,).
 
-    ``params``: law parameters in model units, name -> (N,) (mechanics at their
-    defaults). The coefficient expression of the law file is evaluated at the steady
+    ``model``: the loaded model; ``params``: law parameters in model units, name -> (N,)
+    (mechanics at their defaults); ``evaluator``: the model's, for its steady state (None:
+    one built for this call; none is needed for a law whose coefficient is a bare
+    parameter). The coefficient expression of the law file is evaluated at the steady
     state of the model (its states there, and its inputs at the mechanics'
     ``[operating_point]``); NaN where the steady state is invalid.
     """
     import sympy
 
-    model = registry.model(model_name)
     law = model.law
     n = len(next(iter(params.values()))) if params else 1
     values = {k: np.broadcast_to(np.asarray(v, dtype=np.float64), (n,)) for k, v in model.parameters.items()}
@@ -184,7 +184,7 @@ def steady_coefficient(model_name: str, params: dict, backend: str = "auto") -> 
         symbols = sorted(needed, key=lambda x: x.name)
         fn = sympy.lambdify(symbols, law.coefficient, modules="numpy")
         return np.broadcast_to(np.asarray(fn(*(values[s.name] for s in symbols)), dtype=np.float64), (n,)).copy()
-    eq = registry.evaluator(model_name, backend).equilibrium(params)
+    eq = (evaluator if evaluator is not None else model.evaluator()).equilibrium(params)
     namespace = dict(values)
     namespace.update({f"{k}_0": np.asarray(v, dtype=np.float64).reshape(n) for k, v in eq.items()})
     namespace.update({str(z): namespace[f"{z}_0"] for z in law.states if f"{z}_0" in namespace})
@@ -214,12 +214,11 @@ def nominal_parameters(ms) -> dict:
             for k in ms.parameter_names}
 
 
-def _evaluate(model_name: str, backend: str, params: dict) -> np.ndarray:
+def _evaluate(evaluator, params: dict) -> np.ndarray:
     keep = np.all([np.isfinite(v) for v in params.values()], axis=0)
     out = np.full(keep.size, np.nan)
     if keep.any():
-        ev = registry.evaluator(model_name, backend)
-        out[keep] = np.asarray(ev.max_real({k: v[keep] for k, v in params.items()}), dtype=np.float64)
+        out[keep] = np.asarray(evaluator.max_real({k: v[keep] for k, v in params.items()}), dtype=np.float64)
     return out
 
 
@@ -231,7 +230,7 @@ def _max_real_summary(values) -> dict:
     return {"median": float(med), "q05": float(q05), "q95": float(q95), "mean": float(x.mean())}
 
 
-def reference_sweep(ms, sim: Similarity, backend: str, points: int = REFERENCE_POINTS) -> dict:
+def reference_sweep(ms, sim: Similarity, points: int = REFERENCE_POINTS) -> dict:
     """P(stable) of ``ms``'s nominal laws over a range of one common reference value ``q_ref``.
 
     ``s = q_model / q_ref`` for every application, ``q_ref`` log-spaced over the range
@@ -241,7 +240,7 @@ def reference_sweep(ms, sim: Similarity, backend: str, points: int = REFERENCE_P
     """
     from ..data import scaling
 
-    law = registry.model(ms.source or ms.name).law
+    law = ms.model.law
     if sim.q_model is None:
         return {"available": False, "reason": f"law {law.name!r} declares no [similarity]"}
     usable = np.isfinite(ms.nominal) & np.isfinite(sim.q_applications) & (sim.q_applications > 0)
@@ -250,10 +249,9 @@ def reference_sweep(ms, sim: Similarity, backend: str, points: int = REFERENCE_P
         return {"available": False, "reason": "the applications do not span a range of the matched quantity"}
     raw = nominal_parameters(ms)
     grid = np.unique(np.concatenate([np.geomspace(q.min(), q.max(), points), [sim.q_median]]))
-    name = ms.source or ms.name
     p, n_valid = [], []
     for q_ref in grid:
-        values = _evaluate(name, backend, scaling.to_model_units(raw, sim.q_model / q_ref, law))
+        values = _evaluate(ms.evaluator, scaling.to_model_units(raw, sim.q_model / q_ref, law))
         x = values[usable]
         p.append(cdf.p_stable(x))
         n_valid.append(int(np.isfinite(x).sum()))
@@ -265,7 +263,7 @@ def reference_sweep(ms, sim: Similarity, backend: str, points: int = REFERENCE_P
         if choice == sim.choice:
             x = ms.nominal[usable]
         else:
-            x = _evaluate(name, backend, scaling.to_model_units(raw, s, law))[usable]
+            x = _evaluate(ms.evaluator, scaling.to_model_units(raw, s, law))[usable]
         choices[choice] = {"p_stable": cdf.p_stable(x), "n_valid": int(np.isfinite(x).sum())}
     return {"available": True, "quantity": sim.entry.get("quantity"), "q_model": sim.q_model,
             "q_ref": [float(v) for v in grid], "s": [float(sim.q_model / v) for v in grid],
@@ -277,7 +275,7 @@ def reference_sweep(ms, sim: Similarity, backend: str, points: int = REFERENCE_P
                       "included); P(stable) over the applications valid at that q_ref"}
 
 
-def time_scale_sweep(ms, s: np.ndarray, backend: str, frozen: np.ndarray | None = None,
+def time_scale_sweep(ms, s: np.ndarray, frozen: np.ndarray | None = None,
                      frozen_source: str = "", factors=TIME_FACTORS) -> dict:
     """P(stable) and max Re of ``ms``'s nominal laws with the law's rates ``f`` times faster.
 
@@ -289,8 +287,7 @@ def time_scale_sweep(ms, s: np.ndarray, backend: str, frozen: np.ndarray | None 
     """
     from ..data import scaling
 
-    model = registry.model(ms.source or ms.name)
-    law = model.law
+    law = ms.model.law
     if not law.states:
         return {"available": False, "reason": f"law {law.name!r} has no states: its coefficient follows the "
                                               "mechanics instantly, there is no rate to scale"}
@@ -299,13 +296,12 @@ def time_scale_sweep(ms, s: np.ndarray, backend: str, frozen: np.ndarray | None 
                                               "study does not know how its rates scale (docs/model-files.md)"}
     usable = np.isfinite(ms.nominal)
     raw = nominal_parameters(ms)
-    name = ms.source or ms.name
     p, stats, n_valid = [], [], []
     for f in factors:
         if f == 1.0:
             values = ms.nominal
         else:
-            values = _evaluate(name, backend, scaling.to_model_units(raw, s, law, time_factor=f))
+            values = _evaluate(ms.evaluator, scaling.to_model_units(raw, s, law, time_factor=f))
         x = values[usable]
         p.append(cdf.p_stable(x))
         n_valid.append(int(np.isfinite(x).sum()))
@@ -336,7 +332,7 @@ def time_scale_sweep(ms, s: np.ndarray, backend: str, frozen: np.ndarray | None 
 SQUEAL_BAND_HZ = (1000.0, 16000.0)
 
 
-def physical_time_scale(ms, s: np.ndarray, backend: str, mode_hz: float | None,
+def physical_time_scale(ms, s: np.ndarray, mode_hz: float | None,
                         brake_hz: float | None = None, source: str = "") -> dict:
     """The factor ``f`` that maps the tribometer's seconds to the brake's, and P(stable) there.
 
@@ -352,13 +348,12 @@ def physical_time_scale(ms, s: np.ndarray, backend: str, mode_hz: float | None,
 
     if not mode_hz or not np.isfinite(mode_hz) or mode_hz <= 0:
         return {"available": False, "reason": "no frequency of the model's dominant mode"}
-    law = registry.model(ms.source or ms.name).law
+    law = ms.model.law
     raw = nominal_parameters(ms)
     usable = np.isfinite(ms.nominal)
-    name = ms.source or ms.name
 
     def p_at(f: float) -> float:
-        return cdf.p_stable(_evaluate(name, backend, scaling.to_model_units(raw, s, law, time_factor=f))[usable])
+        return cdf.p_stable(_evaluate(ms.evaluator, scaling.to_model_units(raw, s, law, time_factor=f))[usable])
 
     band = [mode_hz / SQUEAL_BAND_HZ[1], mode_hz / SQUEAL_BAND_HZ[0]]
     out = {"available": True, "mode_frequency_model_hz": float(mode_hz), "squeal_band_hz": list(SQUEAL_BAND_HZ),

@@ -353,7 +353,7 @@ class _PosteriorDraws:
             yield where[first:first + a], X, outside
 
 
-def stability_probabilities(ms, s: np.ndarray, backend: str, seed, n_draws: int) -> tuple[dict, dict]:
+def stability_probabilities(ms, s: np.ndarray, seed, n_draws: int) -> tuple[dict, dict]:
     """``P(stable | data)`` per application from seeded draws of its posterior under every
     population replicate (the posterior predictive: the population's own uncertainty
     integrated out) and their mean over the usable applications with its standard
@@ -364,17 +364,16 @@ def stability_probabilities(ms, s: np.ndarray, backend: str, seed, n_draws: int)
     Returns (entries added to ``results.MODEL.pooling``, applications.csv columns)."""
     from ..identify.population import share_given_data
     from .checks import _max_real_model_units, _unit_factors
-    from .tasks import prepared_law
 
     usable = np.isfinite(ms.nominal)
-    library = getattr(prepared_law(ms.source or ms.name), "library", None)
+    library = getattr(ms.prepared, "library", None)
     draws = _PosteriorDraws(ms, n_draws, seed, library)
     has = draws.has
     if not has.any():
         return {}, {}
     n, B, k = len(ms.records), draws.B, draws.k
     factors = _unit_factors(ms, np.where(np.isfinite(s), s, 1.0))
-    max_real = _max_real_model_units(ms, backend)
+    max_real = _max_real_model_units(ms)
     p_ib = np.full((n, B), np.nan)
     n_outside = n_invalid = 0
     for idx, X, outside in draws.blocks():

@@ -32,9 +32,9 @@ import numpy as np
 from . import adequacy, bootstrap, cdf, fuzzy, longrun, sampling
 from ..runtime.executor import Executor, chunks
 from ..runtime.progress import Stages
-from .. import registry
 from ..fe.model import FEModel, is_matrix_model
 from .addons import run_addons
+from ..workspace import Workspace
 from .tasks import AppRecord, failed_chunk, fit_chunk, law_of, mc_chunk, prepared_law
 
 DEFAULT_MODELS = ("hoffmann_coulomb", "hoffmann_ostermeyer")
@@ -111,6 +111,9 @@ class ModelStudy:
     columns: dict = field(default_factory=dict)       # extra applications.csv column -> (n,)
     figures: dict = field(default_factory=dict)       # add-on figure data by kind (report)
     fe: object = None                 # matrix models: the FE stability step (map, modes, reduced model)
+    model: object = None              # the loaded model (the study's workspace)
+    evaluator: object = None          # symbolic models: its evaluator for the study's backend (None: matrix)
+    prepared: object = None           # its friction law prepared for fitting (:func:`.tasks.prepared_law`)
 
     def band_names(self) -> tuple:
         if self.bands:
@@ -140,55 +143,45 @@ def label_of(model) -> str:
     return str(name).replace("_", " ").title()
 
 
-def _model_units(model_name: str, params: dict, s) -> dict:
+def _model_units(law, params: dict, s) -> dict:
     """Law parameters name -> (N,) from tribometer to model units (scale factor ``s``,
     scalar or (N,)), as the law file's ``[similarity]`` declares."""
     from ..data import scaling
 
-    return scaling.to_model_units(params, 1.0 if s is None else s, law_of(registry.model(model_name)))
+    return scaling.to_model_units(params, 1.0 if s is None else s, law)
 
 
 class _EvaluatorStep:
     """The stability step of a symbolic model: max Re from its generated evaluator."""
 
-    def __init__(self, name: str, backend: str):
-        self.name, self.backend = name, backend
+    def __init__(self, evaluator, backend: str):
+        self.evaluator, self.backend = evaluator, backend
 
     def max_real(self, params: dict, applications=None, nominal=None) -> np.ndarray:
         """max Re (N,) for law parameters name -> (N,) at default mechanics; NaN where invalid."""
         n = len(next(iter(params.values())))
         if n == 0:
             return np.empty(0)
-        ev = registry.evaluator(self.name, self.backend)
-        return np.asarray(ev.max_real(params), dtype=np.float64).reshape(n)
+        return np.asarray(self.evaluator.max_real(params), dtype=np.float64).reshape(n)
 
     def reasons(self, params: dict, applications=None) -> np.ndarray:
-        _, reason = registry.evaluator(self.name, self.backend).validity(params)
+        _, reason = self.evaluator.validity(params)
         return np.asarray(reason, dtype=object)
 
     def describe(self) -> str:
-        return str(getattr(registry.evaluator(self.name, self.backend), "backend", self.backend))
-
-    @property
-    def evaluator(self):
-        """The model's evaluator (its ``state_matrix`` gives the law's own block)."""
-        return registry.evaluator(self.name, self.backend)
-
-
-def _stability_step(name: str, opts: StudyOptions, executor: Executor, stages: Stages):
-    """How the analysis evaluates max Re for model ``name`` (:func:`stability_step`)."""
-    return stability_step(registry.model(name), opts, executor, stages)
+        return str(getattr(self.evaluator, "backend", self.backend))
 
 
 @functools.singledispatch
-def stability_step(model, opts: StudyOptions, executor: Executor, stages: Stages):
+def stability_step(model, evaluator, opts: StudyOptions, executor: Executor, stages: Stages):
     """The step that evaluates max Re for a loaded ``model``: a symbolic model's generated
-    evaluator; a matrix (FE) model registers its own (:func:`_fe_stability_step`)."""
-    return _EvaluatorStep(model.name, opts.backend)
+    ``evaluator`` (its ``state_matrix`` gives the law's own block); a matrix (FE) model
+    registers its own (:func:`_fe_stability_step`)."""
+    return _EvaluatorStep(evaluator, opts.backend)
 
 
 @stability_step.register
-def _fe_stability_step(model: FEModel, opts: StudyOptions, executor: Executor, stages: Stages):
+def _fe_stability_step(model: FEModel, evaluator, opts: StudyOptions, executor: Executor, stages: Stages):
     """The FE step (:mod:`modelgen.fe.study`: operating ranges, reduced model and its
     measured error, stability map)."""
     from ..fe.study import FEStability
@@ -197,23 +190,22 @@ def _fe_stability_step(model: FEModel, opts: StudyOptions, executor: Executor, s
 
 
 @functools.singledispatch
-def prepare_evaluator(model, backend: str) -> None:
-    """Build a symbolic model's evaluator before the study needs it (compile errors surface
+def prepare_evaluator(model, workspace: Workspace, backend: str):
+    """A symbolic model's evaluator, built before the study needs it (compile errors surface
     at load, in the ``models`` stage)."""
-    registry.evaluator(model.name, backend)
+    return workspace.evaluator(model, backend)
 
 
 @prepare_evaluator.register
-def _(model: FEModel, backend: str) -> None:
-    """Nothing to prepare: a matrix model's evaluators are built per set by its FE step."""
+def _(model: FEModel, workspace: Workspace, backend: str) -> None:
+    """None: a matrix model's evaluators are built per set by its FE step."""
 
 
-def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s, step) -> ModelStudy:
+def _analyse(model, records: list[AppRecord], opts: StudyOptions, s, step) -> ModelStudy:
     """Max Re on every band grid point of every usable application (one batched call of the
     model's stability ``step``), the nominal and bounding curves; an application whose fitted
     law has no valid equilibrium is marked failed with the step's reason. ``s``: the scale
     factor, None (law without inputs), a number or one per application (n,)."""
-    model = registry.model(name)
     law = law_of(model)
     names = tuple(str(p) for p in law.params)
     grid = fuzzy.Grid(len(law.bands), opts.alphas)
@@ -224,19 +216,20 @@ def _analyse(name: str, records: list[AppRecord], opts: StudyOptions, s, step) -
     idx = np.flatnonzero(ok)
     raw = _grid_parameters(records, idx, P, names)
     flat = {k: raw[idx].reshape(-1, len(names))[:, j] for j, k in enumerate(names)}
-    model_flat = _model_units(name, flat, np.repeat(scale[idx], P))
+    model_flat = _model_units(law, flat, np.repeat(scale[idx], P))
     ids = np.array([r.application for r in records], dtype=np.int64)
     values = _grid_max_real(model_flat, ids, idx, grid, step)
-    nominal = _mark_invalid_steady_states(name, records, values, raw, scale, ids, ok, grid.peak, names, step)
-    nominal = _mark_unstable_laws(name, records, nominal, values, raw, scale, grid.peak, names, step)
+    nominal = _mark_invalid_steady_states(law, records, values, raw, scale, ids, ok, grid.peak, names, step)
+    nominal = _mark_unstable_laws(law, records, nominal, values, raw, scale, grid.peak, names, step)
     lower, upper = _bounding_curves(grid, values, nominal)
     params_model = _nominal_model_parameters(model_flat, names, idx, P, grid.peak, nominal)
     units = {k: model.parameter_info[k].unit for k in names if k in model.parameter_info}
-    return ModelStudy(name, label_of(model), law.name, names, units, records, grid, values,
+    return ModelStudy(model.name, label_of(model), law.name, names, units, records, grid, values,
                       nominal, lower, upper, params_model, bands=tuple(law.bands), law_states=len(law.states),
                       law_inputs=len(law.inputs),
                       output_units={k: law.units.get(k, "") for k in law.bands}, scale=scale,
-                      fe=step if hasattr(step, "summary") else None)
+                      fe=step if hasattr(step, "summary") else None, model=model,
+                      evaluator=getattr(step, "evaluator", None))
 
 
 def _grid_parameters(records: list[AppRecord], idx: np.ndarray, P: int, names: tuple[str, ...]) -> np.ndarray:
@@ -261,7 +254,7 @@ def _grid_max_real(model_flat: dict, ids: np.ndarray, idx: np.ndarray, grid, ste
     return values
 
 
-def _mark_invalid_steady_states(name, records, values, raw, scale, ids, ok, peak, names, step) -> np.ndarray:
+def _mark_invalid_steady_states(law, records, values, raw, scale, ids, ok, peak, names, step) -> np.ndarray:
     """A usable application whose nominal max Re is not finite has no valid equilibrium:
     marked failed with the step's reason, its row of ``values`` set to NaN (in place).
     Returns the nominal max Re (the peak column of ``values`` before that masking)."""
@@ -270,7 +263,7 @@ def _mark_invalid_steady_states(name, records, values, raw, scale, ids, ok, peak
     if not invalid.any():
         return nominal
     peak_params = {k: raw[invalid][:, peak, j] for j, k in enumerate(names)}
-    peak_model = _model_units(name, peak_params, scale[invalid])
+    peak_model = _model_units(law, peak_params, scale[invalid])
     reasons = step.reasons(peak_model, ids[invalid])
     for i, why in zip(np.flatnonzero(invalid), reasons):
         records[i].status, records[i].borrowed = "failed", ()
@@ -305,20 +298,19 @@ def _nominal_model_parameters(model_flat: dict, names: tuple[str, ...], idx: np.
     return params_model
 
 
-def _mark_unstable_laws(name, records, nominal, values, raw, scale, peak, names, step) -> np.ndarray:
+def _mark_unstable_laws(law, records, nominal, values, raw, scale, peak, names, step) -> np.ndarray:
     """An application whose fitted law is itself unstable at the model's operating point
     (an eigenvalue of the law's own block of the state matrix, d(rates)/d(states), with a
     non-negative real part) is ``inadmissible``, never counted as brake squeal: its max Re
     is left out (NaN). Laws without states, and stability steps without a state matrix
     (matrix models), are not checked here (their fits are checked at the tribometer's
     operating point). Returns the nominal max Re with those applications NaN."""
-    law = law_of(registry.model(name))
     n_law = len(law.states)
     check = np.flatnonzero(np.isfinite(nominal))
     state_matrix = getattr(getattr(step, "evaluator", None), "state_matrix", None)
     if not n_law or not check.size or state_matrix is None:
         return nominal
-    params = _model_units(name, {k: raw[check][:, peak, j] for j, k in enumerate(names)}, scale[check])
+    params = _model_units(law, {k: raw[check][:, peak, j] for j, k in enumerate(names)}, scale[check])
     with np.errstate(all="ignore"):
         A = np.asarray(state_matrix(params), dtype=np.float64)
     block = A[:, -n_law:, -n_law:]
@@ -466,9 +458,11 @@ def model_block_length(ms: ModelStudy, opts: StudyOptions) -> tuple[float, str]:
     return bootstrap.procedure_block_length(opts.bootstrap_method, model_series(ms))
 
 
-def _monte_carlo(ms: ModelStudy, opts: StudyOptions, executor: Executor, model_index: int, stages: Stages) -> dict:
+def _monte_carlo(ms: ModelStudy, opts: StudyOptions, executor: Executor, model_index: int, stages: Stages,
+                 description) -> dict:
     """P(stable) from ``opts.mc`` parameter sets drawn from a joint normal fitted to the
-    usable applications' parameters (model units; logarithms where all are positive)."""
+    usable applications' parameters (model units; logarithms where all are positive); the
+    executor's workers evaluate them in the workspace they build from ``description``."""
     valid = np.isfinite(ms.nominal)
     X = np.column_stack([ms.params_model[k][valid] for k in ms.parameter_names])
     log_mask = np.all(X > 0.0, axis=0)
@@ -477,7 +471,7 @@ def _monte_carlo(ms: ModelStudy, opts: StudyOptions, executor: Executor, model_i
     mean = Z.mean(axis=0)
     cov = np.atleast_2d(np.cov(Z, rowvar=False)) if Z.shape[0] > 1 else np.zeros((Z.shape[1],) * 2)
     sizes = [MC_CHUNK] * (opts.mc // MC_CHUNK) + ([opts.mc % MC_CHUNK] if opts.mc % MC_CHUNK else [])
-    tasks = [(ms.source or ms.name, opts.backend, ms.parameter_names, mean, cov, log_mask, size,
+    tasks = [(description, ms.source or ms.name, opts.backend, ms.parameter_names, mean, cov, log_mask, size,
               (int(opts.seed), 0x3C, model_index, k)) for k, size in enumerate(sizes)]
     with stages.stage(f"monte carlo {ms.label}", total=len(tasks)) as advance:
         parts = executor.map(mc_chunk, tasks, progress=advance)
@@ -607,18 +601,31 @@ def _headline_sweep(summaries: dict) -> dict | None:
 
 def run_study(data: str | Path | None = None, columns: dict | None = None,
               options: StudyOptions = StudyOptions(), executor: Executor | None = None,
-              stages: Stages | None = None) -> StudyResult:
+              stages: Stages | None = None, workspace: Workspace | None = None) -> StudyResult:
     """Run the whole study; ``data`` None uses the built-in synthetic procedure.
 
     Load (models, data, similarity) -> identify (one fit driver over the executor) ->
     analyse (max Re on every band grid) -> summarise (CDFs, fuzzy cuts, bootstrap).
+    ``workspace``: where the models and their evaluators are read and built (None: a new
+    :class:`~modelgen.workspace.Workspace` of ``options.models``).
     Returns a :class:`StudyResult`; nothing is written (see :mod:`modelgen.report.write`).
     """
     stages = stages or Stages(quiet=True)
     executor = executor or Executor()
-    options, models, sources = _load_models(options, stages)
+    workspace = workspace or Workspace(options.models, options.backend)
+    options, models, sources, evaluators = _load_models(options, stages, workspace)
     with _small_blas(models):
-        return _run(data, columns, options, executor, stages, models, sources)
+        return _run(data, columns, options, executor, stages, workspace, _Loaded(models, sources, evaluators))
+
+
+@dataclass
+class _Loaded:
+    """The study's models (name -> model), their sources as given and their evaluators
+    (None for a matrix model)."""
+
+    models: dict
+    sources: dict
+    evaluators: dict
 
 
 def _small_blas(models: dict):
@@ -631,20 +638,23 @@ def _small_blas(models: dict):
     return blas_threads(None if any(is_matrix_model(m) for m in models.values()) else 1)
 
 
-def _run(data, columns, options: StudyOptions, executor: Executor, stages: Stages, models: dict, sources: dict):
-    path, procedure, apps, sims = _load_data(data, columns, options, models, stages)
+def _run(data, columns, options: StudyOptions, executor: Executor, stages: Stages, workspace: Workspace,
+         loaded: _Loaded):
+    models = loaded.models
+    path, procedure, apps, sims = _load_data(data, columns, options, loaded, stages)
     scales = {n: sim.entry for n, sim in sims.items()}
-    by_model = _identify(apps, options, executor, stages)
+    laws = {n: prepared_law(workspace, m) for n, m in models.items()}
+    by_model = _identify(apps, laws, options, executor, stages)
     design = longrun.design_features([a.normal_force for a in apps], [a.velocity for a in apps],
                                      [a.time for a in apps])
     apps = _without_samples(apps)
-    pooling = _pool(by_model, options)
-    steps = {n: _stability_step(n, options, executor, stages) for n in options.models}
+    pooling = _pool(by_model, laws)
+    steps = {n: stability_step(models[n], loaded.evaluators[n], options, executor, stages) for n in options.models}
     with stages.stage("stability"):
-        studies = {n: _analyse(n, by_model[n], options, sims[n].s if n in sims else None, steps[n])
+        studies = {n: _analyse(models[n], by_model[n], options, sims[n].s if n in sims else None, steps[n])
                    for n in options.models}
         for n, ms in studies.items():
-            ms.source = sources[n]
+            ms.source, ms.prepared = loaded.sources[n], laws[n]
     _require_usable(studies, path)
     with stages.stage("statistics"):
         summaries = {n: _summarise(ms, options, model_block_length(ms, options), design) for n, ms in studies.items()}
@@ -659,7 +669,7 @@ def _run(data, columns, options: StudyOptions, executor: Executor, stages: Stage
     added = run_addons(studies, sims, options, stages)
     if options.mc > 0:
         for k, ms in enumerate(studies.values()):
-            ms.summary["monte_carlo"] = _monte_carlo(ms, options, executor, k, stages)
+            ms.summary["monte_carlo"] = _monte_carlo(ms, options, executor, k, stages, workspace.description)
     with stages.stage("bias example"):
         example = _example(apps, studies, options)
     summary = _summary(summaries, path, data is None, procedure, apps, scales, models, options, executor, stages,
@@ -695,22 +705,23 @@ def _trim_heap() -> None:
         pass
 
 
-def _load_models(options: StudyOptions, stages: Stages):
-    """Load every model once (registry) and build its evaluator; names must be distinct."""
+def _load_models(options: StudyOptions, stages: Stages, workspace: Workspace):
+    """Load every model once (``workspace``) and build its evaluator; names must be distinct.
+    Returns the options (models by name), name -> model, name -> source as given and
+    name -> evaluator (None for a matrix model)."""
     from ..errors import UserError
     from .operating import check_choice
 
     check_choice(options.operating_point)
     with stages.stage("models"):
-        sources = {registry.model(given).name: str(given) for given in options.models}
+        sources = {workspace.model(given).name: str(given) for given in options.models}
         if len(sources) < len(options.models):
             raise UserError("--models names the same model twice")
         options = replace(options, models=tuple(sources))
-        models = {n: registry.model(n) for n in options.models}
+        models = {n: workspace.model(given) for n, given in sources.items()}
         options = check_matrix_options(models, options)
-        for m in models.values():
-            prepare_evaluator(m, options.backend)
-    return options, models, sources
+        evaluators = {n: prepare_evaluator(m, workspace, options.backend) for n, m in models.items()}
+    return options, models, sources, evaluators
 
 
 def check_matrix_options(models: dict, options: StudyOptions) -> StudyOptions:
@@ -736,7 +747,7 @@ def check_matrix_options(models: dict, options: StudyOptions) -> StudyOptions:
     return options
 
 
-def _load_data(data, columns, options: StudyOptions, models: dict, stages: Stages):
+def _load_data(data, columns, options: StudyOptions, loaded: _Loaded, stages: Stages):
     """Open the procedure, stream its applications and compute each model's similarity."""
     from ..data import Procedure, default_procedure, open_procedure
 
@@ -748,8 +759,8 @@ def _load_data(data, columns, options: StudyOptions, models: dict, stages: Stage
             procedure = open_procedure(path, columns, options.read_options)
         procedure.require_usable()
         apps = list(procedure.applications())
-        sims = {n: _scaling(apps, m, options.backend, options.operating_point) for n, m in models.items()
-                if _needs_scaling(law_of(m))}
+        sims = {n: _scaling(apps, m, loaded.evaluators[n], options.operating_point)
+                for n, m in loaded.models.items() if _needs_scaling(law_of(m))}
     return path, procedure, apps, sims
 
 
@@ -759,10 +770,12 @@ def _needs_scaling(law) -> bool:
     return scaling.needs_similarity(law)
 
 
-def _identify(apps, options: StudyOptions, executor: Executor, stages: Stages) -> dict[str, list[AppRecord]]:
+def _identify(apps, prepared: dict, options: StudyOptions, executor: Executor,
+              stages: Stages) -> dict[str, list[AppRecord]]:
     """Per-application fits and band-grid refits of every model (one driver, chunks over
-    the executor); laws with shared parameters get them from a joint fit first."""
-    laws = {n: _with_shared_values(prepared_law(n), apps, options) for n in options.models}
+    the executor) with its ``prepared`` law (name -> :func:`.tasks.prepared_law`); laws with
+    shared parameters get them from a joint fit first."""
+    laws = {n: _with_shared_values(prepared[n], apps, options) for n in options.models}
     tasks = [(laws, part, tuple(options.alphas), options.fit_options)
              for part in chunks(apps, options.chunk_size)]
     with stages.stage("identification", total=len(tasks)) as advance:
@@ -774,13 +787,13 @@ def _identify(apps, options: StudyOptions, executor: Executor, stages: Stages) -
     return by_model
 
 
-def _pool(by_model: dict, options: StudyOptions) -> dict:
+def _pool(by_model: dict, laws: dict) -> dict:
     """``results.MODEL.pooling`` of every model: the procedure's population and each
     application's posterior (:mod:`.pooled`); applications that do not determine some
     parameters borrow them instead of being dropped."""
     from .pooled import pool_records
 
-    return {n: pool_records(records, tuple(prepared_law(n).params), getattr(prepared_law(n), "library", None))
+    return {n: pool_records(records, tuple(laws[n].params), getattr(laws[n], "library", None))
             for n, records in by_model.items()}
 
 
@@ -869,13 +882,13 @@ def _summary(summaries, path, synthetic, procedure, apps, scales, models, option
     }
 
 
-def _scaling(apps, model, backend: str, choice: str = "median"):
+def _scaling(apps, model, evaluator, choice: str = "median"):
     """Tribometer -> model scale factors of the law's matched quantity under the operating-point
     ``choice`` (the law's ``[similarity]``, the mechanics' ``[operating_point]``;
     :func:`.operating.similarity`)."""
     from .operating import similarity
 
-    return similarity(apps, model, backend, choice)
+    return similarity(apps, model, evaluator, choice)
 
 
 def _example(apps, studies: dict[str, ModelStudy], opts: StudyOptions) -> dict:

@@ -1,4 +1,4 @@
-"""Executor tasks of the study and the per-process caches they use.
+"""Executor tasks of the study and the friction law it prepares for them.
 
 :func:`fit_chunk` identifies every model's friction law on one chunk of applications with
 the one fit driver (:func:`modelgen.identify.fit.fit_applications`) and refits each law on
@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import registry
 from . import fuzzy
 
 
@@ -65,16 +64,16 @@ def law_of(model):
     return model.law
 
 
-_PREPARED: dict = {}
+def prepared_law(workspace, model):
+    """The friction law of ``model`` (a name, path or loaded model of ``workspace``) prepared
+    for fitting (library, simulator), once per content of the model's files."""
+    return workspace.kept(model, "prepared law", _prepare)
 
 
-def prepared_law(name: str):
-    """The model's friction law prepared for fitting (library, simulator), once per process."""
-    if name not in _PREPARED:
-        from ..identify.fit import prepare
+def _prepare(model):
+    from ..identify.fit import prepare
 
-        _PREPARED[name] = prepare(law_of(registry.model(name)))
-    return _PREPARED[name]
+    return prepare(law_of(model))
 
 
 def band_record(model: str, estimator, alphas) -> AppRecord:
@@ -153,12 +152,16 @@ def failed_chunk(task: tuple, exc: BaseException) -> list[AppRecord]:
 def mc_chunk(task: tuple) -> np.ndarray:
     """Executor task: max Re (n,) of ``n`` parameter sets drawn from a fitted joint normal.
 
-    ``task = (model_name, backend, names, mean, cov, log_mask, n, seed_words)``; sets are
-    drawn in the transformed space (log where ``log_mask``) and mapped back (model units).
+    ``task = (description, model, backend, names, mean, cov, log_mask, n, seed_words)`` with the
+    study's :class:`~modelgen.workspace.Description` (the worker's own workspace is built
+    from it once) and the model's source; sets are drawn in the transformed space (log
+    where ``log_mask``) and mapped back (model units).
     """
-    model_name, backend, names, mean, cov, log_mask, n, seed_words = task
+    from ..workspace import in_worker
+
+    description, model, backend, names, mean, cov, log_mask, n, seed_words = task
     rng = np.random.default_rng(np.random.SeedSequence(list(seed_words)))
     z = rng.multivariate_normal(mean, cov, size=int(n), method="cholesky")
     z[:, log_mask] = np.exp(z[:, log_mask])
-    ev = registry.evaluator(model_name, backend)
+    ev = in_worker(description).evaluator(model, backend)
     return np.asarray(ev.max_real({k: z[:, j] for j, k in enumerate(names)}), dtype=np.float64)
