@@ -117,10 +117,18 @@ class Workspace:
         if digest == stale.digest:
             stale.stamp = stamp
             return stale
+        keys = self._drop(stale)
+        return self._file(loaded, stamp, digest, [k for k in keys if k != stale.model.name])
+
+    def _drop(self, stale: _Entry) -> list:
+        """Forget a reading under every key (returned), and what was built from its content
+        unless another reading has the same."""
         keys = [k for k, v in self._entries.items() if v is stale]
         for k in keys:
             del self._entries[k]
-        return self._file(loaded, stamp, digest, [k for k in keys if k != stale.model.name])
+        if not any(e.digest == stale.digest for e in self._entries.values()):
+            self._kept = {k: v for k, v in self._kept.items() if k[0] != stale.digest}
+        return keys
 
     def _file(self, loaded, stamp: tuple, digest: str, keys: list) -> _Entry:
         """File a reading under its lookup ``keys`` and its model name (unless another model
@@ -136,10 +144,6 @@ class Workspace:
             self._ambiguous[loaded.name] = {str(other.model.path), str(loaded.path)}   # never answer by name
             del self._entries[loaded.name]
         return entry
-
-    def loaded(self) -> dict:
-        """Model name -> model of every model read so far."""
-        return {e.model.name: e.model for e in self._entries.values()}
 
     # ------------------------------------------------------------------ built from a model
     def kept(self, name_or_model, what: str, build):
