@@ -7,7 +7,9 @@ expression that uses it, ``replace(options, ...)``) into a modelgen function: th
 callee's parameters that receive such a value are followed in turn. Callees are resolved
 from the names the caller's module defines and imports (``from .x import f``, ``from . import
 x`` then ``x.f``, ``import modelgen.x as y``), a class call to its ``__init__`` and
-``self.f`` to the enclosing class; a call on any other object (``executor.map``,
+``self.f`` to the enclosing class, a call of a ``functools.singledispatch`` function to
+each of its implementations registered in its module, ``obj.f`` to the class ``obj`` is
+annotated with; a call on any other object (``executor.map``,
 ``ms.evaluator.max_real``) is not followed: the walk cannot know its class.
 
 Counted, per call (each function is entered once per set of followed parameters):
@@ -52,6 +54,7 @@ class Module:
     functions: dict = field(default_factory=dict)
     classes: set = field(default_factory=set)
     imports: dict = field(default_factory=dict)     # local name -> (module, attribute or None)
+    variants: dict = field(default_factory=dict)    # singledispatch function -> its registered implementations
 
 
 @dataclass(frozen=True)
@@ -71,7 +74,11 @@ def _read(name: str, path: Path, modules: dict) -> Module:
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     for node in tree.body:
         if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
-            out.functions[node.name] = node
+            base = _registered(node)
+            key = node.name if base is None or node.name != "_" else f"{base}.register:{node.lineno}"
+            out.functions[key] = node
+            if base is not None:
+                out.variants.setdefault(base, []).append(key)
         elif isinstance(node, ast.ClassDef):
             out.classes.add(node.name)
             for item in node.body:
@@ -79,6 +86,15 @@ def _read(name: str, path: Path, modules: dict) -> Module:
                     out.functions[f"{node.name}.{item.name}"] = item
     out.imports = _imported(tree, package, modules)
     return out
+
+
+def _registered(fn: ast.AST) -> str | None:
+    """The singledispatch function ``fn`` is registered with (``@name.register``), or None."""
+    for d in fn.decorator_list:
+        d = d.func if isinstance(d, ast.Call) else d
+        if isinstance(d, ast.Attribute) and d.attr == "register" and isinstance(d.value, ast.Name):
+            return d.value.id
+    return None
 
 
 def _imported(tree: ast.AST, package: str, modules: dict) -> dict:
@@ -231,14 +247,19 @@ class Walk:
             if target is None:
                 self.unresolved += 1
                 continue
-            received = self._parameters(target, carried_args, carried_kw)
-            if not received:
-                continue
-            move = target[0] != module
-            climb = graph.layer(target[0]) > graph.layer(module)
-            self.calls.append(Call(f"{module}:{func}", f"{target[0]}:{target[1]}", call.lineno, depth,
-                                   tuple(sorted(received)), move, climb))
-            self._enter(target[0], target[1], received, depth + 1, seen)
+            variants = self.modules[target[0]].variants.get(target[1], [])   # a singledispatch: each implementation
+            for callee in [target, *((target[0], v) for v in variants)]:
+                self._call(module, func, call, callee, carried_args, carried_kw, depth, seen)
+
+    def _call(self, module, func, call, target, carried_args, carried_kw, depth, seen) -> None:
+        received = self._parameters(target, carried_args, carried_kw)
+        if not received:
+            return
+        move = target[0] != module
+        climb = graph.layer(target[0]) > graph.layer(module)
+        self.calls.append(Call(f"{module}:{func}", f"{target[0]}:{target[1]}", call.lineno, depth,
+                               tuple(sorted(received)), move, climb))
+        self._enter(target[0], target[1], received, depth + 1, seen)
 
     def _parameters(self, target, positional: list[int], keywords: list[str]) -> set:
         fn = self.modules[target[0]].functions.get(target[1])

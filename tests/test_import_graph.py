@@ -88,15 +88,21 @@ def test_the_walk_counts_a_planted_climb_and_not_a_return(tmp_path):
         (pkg / sub / "__init__.py").write_text("")
     (pkg / "__init__.py").write_text("")
     (pkg / "uq" / "study.py").write_text(
-        "from dataclasses import replace\nfrom ..data import low\nfrom ..report import draw\n\n\n"
+        "import functools\nfrom dataclasses import replace\nfrom ..data import low\nfrom ..report import draw\n\n\n"
         "def run_study(options):\n    level = low.level(options.backend)      # down, and its return\n"
-        "    opts = replace(options, seed=level)\n    _inner(opts, level)\n    unrelated(level)\n\n\n"
+        "    opts = replace(options, seed=level)\n    _inner(opts, level)\n    unrelated(level)\n"
+        "    step(1, opts)\n\n\n"
         "def _inner(opts, other):\n    draw.figure(style=opts.style)          # up a layer\n\n\n"
-        "def unrelated(x):\n    draw.figure(x)\n")
+        "def unrelated(x):\n    draw.figure(x)\n\n\n"
+        "@functools.singledispatch\ndef step(model, opts):\n    return None\n\n\n"
+        "@step.register\ndef _(model: int, opts):\n    draw.figure(opts)\n")
     (pkg / "data" / "low.py").write_text("def level(backend):\n    return 1\n")
     (pkg / "report" / "draw.py").write_text("def figure(style=None):\n    return style\n")
     calls = options_walk.Walk(pkg).run()
     assert [(c.caller, c.callee, c.carried, c.move, c.climb) for c in calls] == [
         ("modelgen.uq.study:run_study", "modelgen.data.low:level", ("backend",), True, False),
         ("modelgen.uq.study:run_study", "modelgen.uq.study:_inner", ("opts",), False, False),
-        ("modelgen.uq.study:_inner", "modelgen.report.draw:figure", ("style",), True, True)]
+        ("modelgen.uq.study:_inner", "modelgen.report.draw:figure", ("style",), True, True),
+        ("modelgen.uq.study:run_study", "modelgen.uq.study:step", ("opts",), False, False),
+        ("modelgen.uq.study:run_study", "modelgen.uq.study:step.register:29", ("opts",), False, False),
+        ("modelgen.uq.study:step.register:29", "modelgen.report.draw:figure", ("style",), True, True)]
