@@ -188,6 +188,26 @@ def test_reuse_and_compression_of_a_reduced_model(example, reduced):
     assert c["error"] < 1e-5 and c["stable_full"] == c["stable_reduced"]
 
 
+def test_compression_pod_in_the_basis_equals_the_pod_in_full_coordinates(example, reduced):
+    """The second-level POD in the first basis' coordinates (an SVD of d rows) gives the
+    basis of the previous POD of the n-row vectors (kept as the reference): the same
+    singular values, the same dimension, the same span, the same eigenvalues."""
+    X, Y = np.meshgrid(np.linspace(30, 90, 3), np.linspace(0.0, 1.0, 3), indexing="ij")
+    points = {"Omega": X.reshape(-1), "mu": Y.reshape(-1)}
+    now, ref = (reduced.compressed(points, tol=1e-6, reference=r) for r in (False, True))
+    assert now.d == ref.d and now.basis.vectors == ref.basis.vectors
+    k = min(now.basis.singular_values.size, 40)
+    sigma, sigma_ref = now.basis.singular_values[:k], ref.basis.singular_values[:k]
+    assert np.allclose(sigma, sigma_ref, rtol=1e-10, atol=1e-12 * sigma_ref[0])
+    assert now.basis.error_estimate == pytest.approx(ref.basis.error_estimate, rel=1e-8)
+    w = reduced.basis.weights if reduced.basis.weights is not None else 1.0
+    Q, Q_ref = (np.linalg.qr(r.basis.V / np.reshape(w, (-1, 1)))[0] for r in (now, ref))
+    assert np.linalg.svd(Q.T @ Q_ref, compute_uv=False).min() > 1 - 1e-9  # one subspace
+    sets = {"Omega": [37.0, 55.0, 83.0], "mu": [0.15, 0.45, 0.85]}
+    for a, b in zip(now.eigenvalues(sets), ref.eigenvalues(sets)):
+        assert a.size == b.size and np.abs(a - b).max() / np.abs(b).max() < 1e-11
+
+
 def test_written_model_files_name_the_shipped_law_by_name(tmp_path):
     """No absolute install path in written model files (they load after the install moves)."""
     from modelgen import paths

@@ -260,7 +260,7 @@ class ReducedEvaluator(MatrixEvaluator):
         """The evaluator of the same snapshots truncated to ``dimension``."""
         return ReducedEvaluator(self.model, self.basis.truncated(dimension), self.region)
 
-    def compressed(self, points, tol: float = 1e-5, region=None) -> ReducedEvaluator:
+    def compressed(self, points, tol: float = 1e-5, region=None, reference: bool = False) -> ReducedEvaluator:
         """A second-level reduction: the POD (truncation ``tol``) of this model's own
         eigenvectors in ``region`` (default: its region) at the parameter sets ``points``
         (a mapping name -> scalar or (N,) array as for :meth:`eigenvalues`, or a list of
@@ -271,6 +271,10 @@ class ReducedEvaluator(MatrixEvaluator):
         new basis spans what the region eigenvalues need over those sets and drops the
         rest, so each set is cheaper. Measure the result with :func:`compare` (between the
         points it interpolates, as any reduction).
+
+        The POD runs in this basis' coordinates (:meth:`_pod_in_basis`: an SVD of d x 2m, not
+        of n x 2m; the same basis up to rounding); ``reference=True`` runs the previous POD
+        of the vectors mapped back to the n full coordinates (kept to test against).
         """
         tol = check_tol(tol)
         region = resolve_region(region, self.region)
@@ -278,16 +282,32 @@ class ReducedEvaluator(MatrixEvaluator):
         P = (snapshot_points(self.parameter_names, self.defaults, points) if not isinstance(points, dict)
              else self.parameter_array(points))
         with blas_threads(self.blas_threads):
-            vectors = [self.basis.V @ q for q in self._region_vectors(P, region) if q.size]
-        if not vectors:
-            raise UserError("compressed: no eigenvector in the region at the points", source="reduced")
-        V, sigma, error, energy, modes = pod(vectors, tol, weights=self.basis.weights)
+            coordinates = [q for q in self._region_vectors(P, region) if q.size]
+            if not coordinates:
+                raise UserError("compressed: no eigenvector in the region at the points", source="reduced")
+            if reference:
+                V, sigma, error, energy, modes = pod([self.basis.V @ q for q in coordinates], tol,
+                                                     weights=self.basis.weights)
+            else:
+                V, sigma, error, energy, modes = self._pod_in_basis(coordinates, tol)
         seconds = {**self.basis.seconds, "compression": time.perf_counter() - started}
-        basis = Basis(V, sigma, error, energy, self.basis.points, int(sum(v.shape[1] for v in vectors)), seconds,
-                      modes, self.basis.snapshot_vectors, self.basis.weights)
+        basis = Basis(V, sigma, error, energy, self.basis.points, int(sum(q.shape[1] for q in coordinates)),
+                      seconds, modes, self.basis.snapshot_vectors, self.basis.weights)
         basis.first_level = {"dimension": self.d, "error_estimate": self.basis.error_estimate,
                              "vectors": self.basis.vectors, "points": int(P.shape[1])}
         return ReducedEvaluator(self.model, basis, self.region)
+
+    def _pod_in_basis(self, coordinates: list[np.ndarray], tol: float) -> tuple:
+        """:func:`pod` of the full vectors ``V q`` for reduced coordinates ``q`` (d, m_i),
+        without forming them: with ``V = S Q R`` (``S`` the DOF weights, ``Q`` (n, d)
+        orthonormal), the equilibrated vector is ``Q (R q)`` and ``Q`` keeps norms, singular
+        values and real and imaginary parts, so the POD of the columns ``R q`` (d rows) mapped
+        by ``S Q`` is that of the n-row snapshot matrix (an SVD of d x 2m instead of n x 2m)."""
+        w = np.ones(self.basis.V.shape[0]) if self.basis.weights is None else self.basis.weights
+        Q, R = np.linalg.qr(self.basis.V / w[:, None])
+        V, sigma, error, energy, modes = pod([R @ q for q in coordinates], tol)
+        frame = w[:, None] * Q
+        return frame @ V, sigma, error, energy, frame @ modes
 
     def _region_vectors(self, P: np.ndarray, region) -> list[np.ndarray]:
         """Per valid set of ``P``: the reduced coordinates (d, m) of its eigenvectors with
