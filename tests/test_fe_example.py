@@ -155,6 +155,26 @@ def test_full_solves_through_an_executor(example):
         np.testing.assert_array_equal(a, b)
 
 
+def test_full_solves_in_threads_are_bitwise_those_of_one_thread(example):
+    """The sets of one call solved in two threads (ARPACK's state per call, SuperLU without
+    the GIL) give bitwise the eigenvalues, vectors, tolerances and shifts of one thread."""
+    from modelgen.fe.evaluator import reentrant_arpack
+    from modelgen.runtime.blas import blas_threads
+
+    ev = example["coulomb"].evaluator()
+    params = {"mu": [0.2, 0.55, 0.7, 0.35], "Omega": [60.0, 45.0, 80.0, 60.0]}
+    ev.threads = 2
+    with blas_threads(None):
+        threaded = ev.solve(params, vectors=True)
+    ev.threads = 1
+    alone = ev.solve(params, vectors=True)
+    assert reentrant_arpack() or ev.threads == 1
+    for a, b in zip(threaded, alone):
+        assert a.method == b.method == "arnoldi" and a.complete and b.complete
+        for key in ("eigenvalues", "vectors", "tolerances", "shifts", "radii", "residuals"):
+            np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+
+
 def test_exact_cover_test_agrees_with_dense_sampling():
     rng = np.random.default_rng(7)
     rect = (-1.0, 1.0, 0.0, 10.0)

@@ -21,6 +21,8 @@ condition violated) gives ``[nan]`` eigenvalues and NaN max Re, with its reason 
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from ..errors import UserError
@@ -78,6 +80,9 @@ class SparseEvaluator(MatrixEvaluator):
     def __init__(self, model, options: CEAOptions | None = None):
         super().__init__(model)
         self.options = options or CEAOptions()
+        #: threads over the sets of one call when no executor spreads them (each set one
+        #: single-threaded CEA; SuperLU releases the GIL); results do not depend on it
+        self.threads = min(2, os.cpu_count() or 1) if reentrant_arpack() else 1
 
     def __repr__(self):
         return f"<modelgen evaluator {self.model.name!r} backend='sparse' n={self.system.size}>"
@@ -95,11 +100,26 @@ class SparseEvaluator(MatrixEvaluator):
 
     def solve_sets(self, P: np.ndarray, region, vectors: bool = False, executor=None) -> list[CEAResult]:
         """:meth:`solve` for parameter columns ``P`` (n_params, N) already broadcast."""
-        if executor is not None and P.shape[1] > 1:
+        if executor is not None and executor.kind != "in-process" and P.shape[1] > 1:
             tasks = [(self.model.loader, str(self.model.path), P[:, i:i + 1], region, self.options, vectors)
                      for i in range(P.shape[1])]
             return [result for chunk in executor.map(solve_chunk, tasks) for result in chunk]
-        return self._solve(P, region, vectors, executor if self.options.batch > 1 else None)
+        rounds = executor if executor is not None and self.options.batch > 1 else None
+        if self.threads > 1 and P.shape[1] > 1 and rounds is None:
+            return self._solve_threads(P, region, vectors)
+        return self._solve(P, region, vectors, rounds)
+
+    def _solve_threads(self, P: np.ndarray, region, vectors: bool) -> list[CEAResult]:
+        """:meth:`_solve` of each set in a pool of :attr:`threads` threads, BLAS held at the
+        solver's thread count around the whole pool (a limit entered and left by each thread
+        would restore another thread's setting while it runs)."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        from ..runtime.blas import blas_threads
+
+        with blas_threads(self.options.blas_threads), ThreadPoolExecutor(min(self.threads, P.shape[1])) as pool:
+            parts = pool.map(lambda i: self._solve(P[:, i:i + 1], region, vectors), range(P.shape[1]))
+            return [result for part in parts for result in part]
 
     def _solve(self, P: np.ndarray, region, vectors: bool, executor=None) -> list[CEAResult]:
         op = self.system.operating_point(P)
@@ -139,6 +159,17 @@ def max_real_of(eigenvalues: list[np.ndarray]) -> np.ndarray:
     """Max real part per set: -inf for an empty array, NaN for an invalid set."""
     return np.array([np.nan if lam.size and np.isnan(lam.real).any() else
                      (float(lam.real.max()) if lam.size else -np.inf) for lam in eigenvalues])
+
+
+def reentrant_arpack() -> bool:
+    """Whether scipy's ARPACK keeps its state per call (the C translation, ``_arpacklib``,
+    whose state travels in a dict per solve), so that two CEAs may run in two threads; the
+    Fortran ARPACK of older scipy keeps it in static variables."""
+    try:
+        from scipy.sparse.linalg._eigen.arpack import _arpacklib  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def solve_chunk(task):

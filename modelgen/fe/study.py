@@ -522,7 +522,7 @@ class FEStability:
         if not chosen or not rows.size or (self.options.solver == "reduced" and self.reduced is None):
             return []
         started = time.perf_counter()
-        out = []
+        out, checks = [], []
         for name, alternatives in chosen.items():
             base = full[name][rows] if name in full else np.full(rows.size, float(self.model.parameters[name]))
             here = values[rows]
@@ -544,8 +544,9 @@ class FEStability:
                           "applications": int(ok.sum()), "unstable": int(np.sum(top[ok] > 0)),
                           "invalid": int(np.sum(~ok))}
                 if self.options.solver == "reduced" and ok.any() and self.options.checks:
-                    record["check"] = self._sensitivity_check(params, top, ok)
+                    checks.append((record, params, top, ok))
                 out.append(record)
+        self._sensitivity_checks(checks)
         self.report.setdefault("seconds", {})["sensitivity"] = time.perf_counter() - started
         return out
 
@@ -554,16 +555,20 @@ class FEStability:
             return self.full.eigenvalues(params, self.region, executor=self.executor)
         return self.reduced.eigenvalues(params, self.region)
 
-    def _sensitivity_check(self, params: dict, top: np.ndarray, ok: np.ndarray) -> dict:
-        """One full solve at the set whose reduced max Re is nearest 0."""
-        j = int(np.flatnonzero(ok)[np.argmin(np.abs(top[ok]))])
-        point = {k: np.asarray(v)[j:j + 1] for k, v in params.items()}
-        exact = self.full.max_real(point, self.region)[0]
-        return {"max_real_full": float(exact), "max_real_reduced": float(top[j]),
-                "stable_full": bool(exact < 0), "stable_reduced": bool(top[j] < 0),
-                "verdicts_agree": bool((exact < 0) == (top[j] < 0)),
-                "operating_coefficient": float(self.model.system.operating_point(
-                    self.full.parameter_array(point)).mu[0])}
+    def _sensitivity_checks(self, checks: list) -> None:
+        """Per ``(record, params, top, ok)``: one full solve at the set whose reduced max Re
+        is nearest 0, all of them in one call (solved side by side), into ``record["check"]``."""
+        if not checks:
+            return
+        picked = [int(np.flatnonzero(ok)[np.argmin(np.abs(top[ok]))]) for _, _, top, ok in checks]
+        P = np.concatenate([self.full.parameter_array({k: np.asarray(v)[j:j + 1] for k, v in params.items()})
+                            for (_, params, _, _), j in zip(checks, picked)], axis=1)
+        exact = max_real_of([r.eigenvalues for r in self.full.solve_sets(P, self.region, executor=self.executor)])
+        mu0 = self.model.system.operating_point(P).mu
+        for (record, _, top, _), j, e, mu in zip(checks, picked, exact, mu0):
+            record["check"] = {"max_real_full": float(e), "max_real_reduced": float(top[j]),
+                               "stable_full": bool(e < 0), "stable_reduced": bool(top[j] < 0),
+                               "verdicts_agree": bool((e < 0) == (top[j] < 0)), "operating_coefficient": float(mu)}
 
     # ------------------------------------------------------------------ map
 
