@@ -175,6 +175,19 @@ def test_full_solves_in_threads_are_bitwise_those_of_one_thread(example):
             np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
 
 
+def test_snapshot_solves_without_condition_numbers_find_the_same_eigenpairs(example):
+    """``accuracy=False`` (the reduction's snapshots) skips the condition numbers only."""
+    ev = example["coulomb"].evaluator()
+    P = ev.parameter_array({"mu": [0.3, 0.6]})
+    region = example["coulomb"].region
+    plain, full = (ev.solve_sets(P, region, vectors=True, accuracy=a) for a in (False, True))
+    for a, b in zip(plain, full):
+        for key in ("eigenvalues", "vectors", "found", "residuals", "shifts"):
+            np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+        assert a.tolerances.size == b.tolerances.size
+        assert np.isnan(a.tolerances).all() and np.isfinite(b.tolerances).all()
+
+
 def test_exact_cover_test_agrees_with_dense_sampling():
     rng = np.random.default_rng(7)
     rect = (-1.0, 1.0, 0.0, 10.0)

@@ -286,9 +286,11 @@ class _Shift:
 
 
 def solve_region(M, D, K, region, options: CEAOptions | None = None, vectors: bool = False,
-                 executor=None) -> CEAResult:
+                 executor=None, accuracy: bool = True) -> CEAResult:
     """Every eigenvalue of the QEP in ``region`` (see module doc); ``vectors``: keep eigenvectors;
-    ``executor`` (:mod:`modelgen.runtime.executor`): runs the shifts of a round (``options.batch``)."""
+    ``executor`` (:mod:`modelgen.runtime.executor`): runs the shifts of a round (``options.batch``);
+    ``accuracy=False``: no condition numbers, ``tolerances`` NaN (the eigenvalues, vectors and
+    backward errors are the same)."""
     options = options or CEAOptions()
     started = time.perf_counter()
     region = tuple(float(v) for v in region)
@@ -304,7 +306,8 @@ def solve_region(M, D, K, region, options: CEAOptions | None = None, vectors: bo
         else:
             result = _arnoldi(pencil, scaled_region, options, executor)
         lam, X = result.eigenvalues, result.vectors
-        result.tolerances = gamma * tolerances(pencil, lam, X, result.residuals, every=result.method == "dense")
+        result.tolerances = gamma * tolerances(pencil, lam, X, result.residuals, every=result.method == "dense") \
+            if accuracy else np.full(lam.shape, np.nan)
     result.eigenvalues = gamma * lam
     result.shifts = gamma * result.shifts
     result.radii = gamma * result.radii

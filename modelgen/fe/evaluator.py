@@ -82,7 +82,7 @@ class SparseEvaluator(MatrixEvaluator):
         self.options = options or CEAOptions()
         #: threads over the sets of one call when no executor spreads them (each set one
         #: single-threaded CEA; SuperLU releases the GIL); results do not depend on it
-        self.threads = min(2, os.cpu_count() or 1) if reentrant_arpack() else 1
+        self.threads = THREADS
 
     def __repr__(self):
         return f"<modelgen evaluator {self.model.name!r} backend='sparse' n={self.system.size}>"
@@ -98,18 +98,21 @@ class SparseEvaluator(MatrixEvaluator):
         :class:`modelgen.runtime.executor.Executor` spreading the sets over processes or Dask."""
         return self.solve_sets(self.parameter_array(params), resolve_region(region, self.region), vectors, executor)
 
-    def solve_sets(self, P: np.ndarray, region, vectors: bool = False, executor=None) -> list[CEAResult]:
-        """:meth:`solve` for parameter columns ``P`` (n_params, N) already broadcast."""
+    def solve_sets(self, P: np.ndarray, region, vectors: bool = False, executor=None,
+                   accuracy: bool = True) -> list[CEAResult]:
+        """:meth:`solve` for parameter columns ``P`` (n_params, N) already broadcast;
+        ``accuracy=False``: no condition numbers (``tolerances`` NaN; the reduction's snapshots
+        use the vectors only)."""
         if executor is not None and executor.kind != "in-process" and P.shape[1] > 1:
-            tasks = [(self.model.loader, str(self.model.path), P[:, i:i + 1], region, self.options, vectors)
-                     for i in range(P.shape[1])]
+            tasks = [(self.model.loader, str(self.model.path), P[:, i:i + 1], region, self.options, vectors,
+                      accuracy) for i in range(P.shape[1])]
             return [result for chunk in executor.map(solve_chunk, tasks) for result in chunk]
         rounds = executor if executor is not None and self.options.batch > 1 else None
         if self.threads > 1 and P.shape[1] > 1 and rounds is None:
-            return self._solve_threads(P, region, vectors)
-        return self._solve(P, region, vectors, rounds)
+            return self._solve_threads(P, region, vectors, accuracy)
+        return self._solve(P, region, vectors, rounds, accuracy)
 
-    def _solve_threads(self, P: np.ndarray, region, vectors: bool) -> list[CEAResult]:
+    def _solve_threads(self, P: np.ndarray, region, vectors: bool, accuracy: bool = True) -> list[CEAResult]:
         """:meth:`_solve` of each set in a pool of :attr:`threads` threads, BLAS held at the
         solver's thread count around the whole pool (a limit entered and left by each thread
         would restore another thread's setting while it runs)."""
@@ -118,10 +121,11 @@ class SparseEvaluator(MatrixEvaluator):
         from ..runtime.blas import blas_threads
 
         with blas_threads(self.options.blas_threads), ThreadPoolExecutor(min(self.threads, P.shape[1])) as pool:
-            parts = pool.map(lambda i: self._solve(P[:, i:i + 1], region, vectors), range(P.shape[1]))
+            parts = pool.map(lambda i: self._solve(P[:, i:i + 1], region, vectors, accuracy=accuracy),
+                             range(P.shape[1]))
             return [result for part in parts for result in part]
 
-    def _solve(self, P: np.ndarray, region, vectors: bool, executor=None) -> list[CEAResult]:
+    def _solve(self, P: np.ndarray, region, vectors: bool, executor=None, accuracy: bool = True) -> list[CEAResult]:
         op = self.system.operating_point(P)
         out = []
         for i, mats in enumerate(self.system.matrices_at(P, op)):
@@ -129,7 +133,8 @@ class SparseEvaluator(MatrixEvaluator):
                 out.append(CEAResult(np.array([np.nan + 1j * np.nan]), np.array([np.nan]), coverage=0.0,
                                      complete=False, method="invalid", reason=op.reason[i]))
                 continue
-            out.append(solve_region(*mats, region, self.options, vectors=vectors, executor=executor))
+            out.append(solve_region(*mats, region, self.options, vectors=vectors, executor=executor,
+                                    accuracy=accuracy))
         return out
 
     def eigenvalues(self, params, region=None, executor=None) -> list[np.ndarray]:
@@ -172,10 +177,14 @@ def reentrant_arpack() -> bool:
     return True
 
 
+#: default :attr:`SparseEvaluator.threads` (1 where ARPACK is not re-entrant)
+THREADS = min(2, os.cpu_count() or 1) if reentrant_arpack() else 1
+
+
 def solve_chunk(task):
-    """An executor task: ``(loader, model path, P (n_params, m), region, CEAOptions, vectors)``
+    """An executor task: ``(loader, model path, P (n_params, m), region, CEAOptions, vectors, accuracy)``
     -> list of m CEAResult. ``loader(path)`` gives the matrix model in the worker process (the
     model's own :attr:`~modelgen.fe.model.FEModel.loader`: whoever loaded it says how, e.g.
     once per process); the task carries the path and its own parameter columns only."""
-    loader, path, P, region, options, vectors = task
-    return SparseEvaluator(loader(path), options)._solve(P, region, vectors)
+    loader, path, P, region, options, vectors, accuracy = task
+    return SparseEvaluator(loader(path), options)._solve(P, region, vectors, accuracy=accuracy)

@@ -201,7 +201,7 @@ def _reduce(model, snapshots, region, tol, dimension, options, executor, snapsho
     snapshot_region = resolve_region(snapshot_region, region) if snapshot_region is not None else region
     P = snapshot_points(full.parameter_names, full.defaults, snapshots)
     started = time.perf_counter()
-    results = full.solve_sets(P, snapshot_region, vectors=True, executor=executor)
+    results = full.solve_sets(P, snapshot_region, vectors=True, executor=executor, accuracy=False)  # vectors only
     bad = [i for i, r in enumerate(results) if r.method == "invalid"]
     if bad:
         raise UserError(f"snapshot {bad[0] + 1} is not a valid operating point: {results[bad[0]].reason}",
