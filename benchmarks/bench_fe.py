@@ -35,7 +35,7 @@ Published for comparison (Graebner et al., ZAMM 2016, Table 2; MATLAB, 4-core i7
 error <~ 1e-6. Needs the M0 matrices (see modelgen/fe/m0.py). Usage::
 
     python benchmarks/bench_fe.py [--repeat 3] [--map 50] [--map-dimension 100] [--out DIR] [--skip-study]
-                                  [--study-range] [--no-baseline]
+                                  [--study-range] [--no-baseline] [--study-reference]
 """
 
 from __future__ import annotations
@@ -354,6 +354,66 @@ def default_study(path, ranges: dict | None = None) -> dict:
     return {"p": p, "check": check, "time": t, "sensitivity": fe.get("sensitivity", [])}
 
 
+def study_against_reference(path, repeat: int) -> dict:
+    """The default-procedure M0 study (item 4) as it is and with the previous implementation
+    kept as the reference (full solves of a call one after another, snapshot solves with their
+    condition numbers, the second-level POD of the n-row vectors: ``SparseEvaluator.threads =
+    1``, ``solve_sets(accuracy=True)``, ``compressed(reference=True)``),
+    interleaved so both see the same load; medians of ``repeat``; every number compared."""
+    from modelgen.fe import evaluator
+    from modelgen.fe.reduce import ReducedEvaluator
+    from modelgen.fe.study import FEStudyOptions
+    from modelgen.runtime.progress import Stages
+    from modelgen.uq.study import StudyOptions, run_study
+
+    Sparse = evaluator.SparseEvaluator
+    compressed, threads, solve_sets = ReducedEvaluator.compressed, evaluator.THREADS, Sparse.solve_sets
+
+    def run(reference: bool):
+        evaluator.THREADS = 1 if reference else threads
+        if reference:
+            ReducedEvaluator.compressed = lambda self, *a, **k: compressed(self, *a, **{**k, "reference": True})
+            Sparse.solve_sets = lambda self, *a, **k: solve_sets(self, *a, **{**k, "accuracy": True})
+        try:
+            return timed(lambda: run_study(None, options=StudyOptions(models=(str(path),), fe=FEStudyOptions()),
+                                           stages=Stages(quiet=True)))
+        finally:
+            evaluator.THREADS, ReducedEvaluator.compressed, Sparse.solve_sets = threads, compressed, solve_sets
+
+    times, results = {"now": [], "reference": []}, {}
+    for k in range(repeat):
+        for name in ("now", "reference") if k % 2 == 0 else ("reference", "now"):
+            t, results[name] = run(name == "reference")
+            times[name].append(t)
+            print(f"  study ({name}): {t:.1f} s (load {load()})", flush=True)
+    (name,) = results["now"].models
+    now, ref = (results[key].summary["results"][name] for key in ("now", "reference"))
+    a, b = results["now"].models[name].values, results["reference"].models[name].values
+    ok = np.isfinite(b)
+    same_finite = bool(np.array_equal(np.isfinite(a), ok))
+    worst = float(np.max(np.abs(a[ok] - b[ok]))) if ok.any() else 0.0
+    fe_now, fe_ref = now["fe"], ref["fe"]
+    tol = fe_ref["reduced"]["check"]["max_real_error_max"]
+    same = (now["p_stable"] == ref["p_stable"] and fe_now["verdicts"] == fe_ref["verdicts"] and same_finite
+            and fe_now["reduced"]["dimension"] == fe_ref["reduced"]["dimension"]
+            and [e["p_stable"] for e in fe_now.get("sensitivity", [])] ==
+            [e["p_stable"] for e in fe_ref.get("sensitivity", [])])
+    med = {key: statistics.median(v) for key, v in times.items()}
+    print(f"M0 study, default procedure: {med['now']:.1f} s now, {med['reference']:.1f} s with the previous "
+          f"implementation (ratio {med['reference'] / med['now']:.2f}; runs now "
+          f"{', '.join(f'{x:.1f}' for x in times['now'])}, reference "
+          f"{', '.join(f'{x:.1f}' for x in times['reference'])})")
+    print(f"  P(stable) {now['p_stable']['nominal']:.4f} [{now['p_stable']['min']:.4f}, {now['p_stable']['max']:.4f}] "
+          f"(reference {ref['p_stable']['nominal']:.4f}); verdicts {fe_now['verdicts']}; d = "
+          f"{fe_now['reduced']['dimension']} (reference {fe_ref['reduced']['dimension']}); max Re of the "
+          f"{a.size} grid sets: largest difference {worst:.1e} 1/s (the reduced model's measured max-Re error "
+          f"{tol:.1e}); {'same P(stable), verdicts and sensitivity' if same else 'NUMBERS DIFFER'}")
+    print(f"  stage seconds now: {fe_now['reduced']['seconds']}, sensitivity {fe_now['seconds'].get('sensitivity')}")
+    print(f"  stage seconds reference: {fe_ref['reduced']['seconds']}, sensitivity "
+          f"{fe_ref['seconds'].get('sensitivity')}")
+    return {"time": med["now"], "reference": med["reference"], "same": same, "worst": worst, "tolerance": tol}
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
@@ -369,6 +429,8 @@ def main():
     ap.add_argument("--dynamic-law", action="store_true", help="per-set cost of the Ostermeyer example's reduced model")
     ap.add_argument("--strip", action="store_true",
                     help="the 40 400-DOF example: eigenvalue count below 800 Hz and a sub-band's CEA (minutes)")
+    ap.add_argument("--study-reference", action="store_true",
+                    help="only item 4's study, now and with the previous implementation, interleaved (--repeat each)")
     ap.add_argument("--dask", action="store_true",
                     help="the 202 000-DOF example's shifts on a local Dask cluster, 1 and 2 workers (minutes)")
     args = ap.parse_args()
@@ -379,6 +441,14 @@ def main():
     print(f"load average at start: {start_load}  ({os.cpu_count()} CPUs; timings are medians of {args.repeat})")
     work = tempfile.mkdtemp(prefix="bench_fe_")
     path = m0.write_model(folder, work)
+    if args.study_reference:
+        r = study_against_reference(path, args.repeat)
+        same = r["same"] and r["worst"] <= r["tolerance"]
+        print(f"\nACCEPTANCE (load average at start {start_load}, at end {load()})\n"
+              f"  [{verdict(r['time'] <= 30.0)}] FE study, default procedure: {r['time']:.1f} s (<= 30 s; previous "
+              f"implementation {r['reference']:.1f} s in this run)\n"
+              f"  [{verdict(same)}] same numbers as the previous implementation (max Re to {r['worst']:.1e} 1/s)")
+        return
     t_load, model = timed(lambda: modelgen.load_model(path))
     print(f"M0: n = {model.system.n}, matrices read and checked in {t_load:.2f} s")
 
