@@ -155,6 +155,39 @@ def test_full_solves_through_an_executor(example):
         np.testing.assert_array_equal(a, b)
 
 
+def test_full_solves_in_threads_are_bitwise_those_of_one_thread(example):
+    """The sets of one call solved in two threads (ARPACK's state per call, SuperLU without
+    the GIL) give bitwise the eigenvalues, vectors, tolerances and shifts of one thread."""
+    from modelgen.fe.evaluator import reentrant_arpack
+    from modelgen.runtime.blas import blas_threads
+
+    ev = example["coulomb"].evaluator()
+    params = {"mu": [0.2, 0.55, 0.7, 0.35], "Omega": [60.0, 45.0, 80.0, 60.0]}
+    ev.threads = 2
+    with blas_threads(None):
+        threaded = ev.solve(params, vectors=True)
+    ev.threads = 1
+    alone = ev.solve(params, vectors=True)
+    assert reentrant_arpack() or ev.threads == 1
+    for a, b in zip(threaded, alone):
+        assert a.method == b.method == "arnoldi" and a.complete and b.complete
+        for key in ("eigenvalues", "vectors", "tolerances", "shifts", "radii", "residuals"):
+            np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+
+
+def test_snapshot_solves_without_condition_numbers_find_the_same_eigenpairs(example):
+    """``accuracy=False`` (the reduction's snapshots) skips the condition numbers only."""
+    ev = example["coulomb"].evaluator()
+    P = ev.parameter_array({"mu": [0.3, 0.6]})
+    region = example["coulomb"].region
+    plain, full = (ev.solve_sets(P, region, vectors=True, accuracy=a) for a in (False, True))
+    for a, b in zip(plain, full):
+        for key in ("eigenvalues", "vectors", "found", "residuals", "shifts"):
+            np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+        assert a.tolerances.size == b.tolerances.size
+        assert np.isnan(a.tolerances).all() and np.isfinite(b.tolerances).all()
+
+
 def test_exact_cover_test_agrees_with_dense_sampling():
     rng = np.random.default_rng(7)
     rect = (-1.0, 1.0, 0.0, 10.0)
@@ -186,6 +219,26 @@ def test_reuse_and_compression_of_a_reduced_model(example, reduced):
         assert a.size == b.size and np.abs(a - b).max() / np.abs(a).max() < 1e-7
     c = compare(small, model.evaluator(), {"Omega": [45.0], "mu": [0.7]})[0]
     assert c["error"] < 1e-5 and c["stable_full"] == c["stable_reduced"]
+
+
+def test_compression_pod_in_the_basis_equals_the_pod_in_full_coordinates(example, reduced):
+    """The second-level POD in the first basis' coordinates (an SVD of d rows) gives the
+    basis of the previous POD of the n-row vectors (kept as the reference): the same
+    singular values, the same dimension, the same span, the same eigenvalues."""
+    X, Y = np.meshgrid(np.linspace(30, 90, 3), np.linspace(0.0, 1.0, 3), indexing="ij")
+    points = {"Omega": X.reshape(-1), "mu": Y.reshape(-1)}
+    now, ref = (reduced.compressed(points, tol=1e-6, reference=r) for r in (False, True))
+    assert now.d == ref.d and now.basis.vectors == ref.basis.vectors
+    k = min(now.basis.singular_values.size, 40)
+    sigma, sigma_ref = now.basis.singular_values[:k], ref.basis.singular_values[:k]
+    assert np.allclose(sigma, sigma_ref, rtol=1e-10, atol=1e-12 * sigma_ref[0])
+    assert now.basis.error_estimate == pytest.approx(ref.basis.error_estimate, rel=1e-8)
+    w = reduced.basis.weights if reduced.basis.weights is not None else 1.0
+    Q, Q_ref = (np.linalg.qr(r.basis.V / np.reshape(w, (-1, 1)))[0] for r in (now, ref))
+    assert np.linalg.svd(Q.T @ Q_ref, compute_uv=False).min() > 1 - 1e-9  # one subspace
+    sets = {"Omega": [37.0, 55.0, 83.0], "mu": [0.15, 0.45, 0.85]}
+    for a, b in zip(now.eigenvalues(sets), ref.eigenvalues(sets)):
+        assert a.size == b.size and np.abs(a - b).max() / np.abs(b).max() < 1e-11
 
 
 def test_written_model_files_name_the_shipped_law_by_name(tmp_path):
