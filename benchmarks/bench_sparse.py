@@ -33,7 +33,7 @@ def data():
     t = np.arange(0.0, 200.0, dt)
     r = 250 + 2250 * (0.5 - 0.5 * np.cos(2 * np.pi * t / 80)) ** 2 + 300 * np.sin(2 * np.pi * t / 13) ** 2
     Fn = np.full_like(t, 300.0)
-    mu, T = simulator(law).simulate(TRUE, [0.3, 60.0], np.array([Fn, r / Fn]), dt, backend="numpy")
+    mu, T = simulator(law).simulate(TRUE, [0.3, 60.0], np.array([Fn, r / Fn]), dt)
     mus, dmu = smooth(mu, dt, 1e-5, tol=1e-6)
     Ts, dT = smooth(T, dt, 1e-5, tol=1e-6)
     lib = polynomial(("mu", "T_p"), "r", degree=2)

@@ -106,7 +106,7 @@ def test_c_header_and_ctypes_calls_share_one_description():
 
     lib = CLibrary(paths.generated_dir() / "hoffmann_coulomb", "hoffmann_coulomb")
     assert list(lib.fn) == [f.name for f in c.interface]
-    assert lib.fn["law_simulate"].argtypes == c.signatures(prefix)[f"{prefix}_law_simulate"]
+    assert lib.fn["max_real"].argtypes == c.signatures(prefix)[f"{prefix}_max_real"]
 
 
 def test_choices_come_from_the_registered_backends_and_strategies(capsys, toy):

@@ -132,10 +132,9 @@ def test_newton_equilibrium_matches_closed_form(tmp_path, backend):
 def test_ir_has_every_generated_function_with_its_output_shape():
     model = modelgen.load_model("hoffmann_ostermeyer")
     ir = build_ir(model.symbolic)
-    n_mad, n_states, n_law = ir.n_mad, ir.n_states, len(ir.law_state_names)
+    n_mad, n_states = ir.n_mad, ir.n_states
     expected = {"equilibrium": (n_mad,), "matrices": (3, n_mad, n_mad), "state_matrix": (ir.n_finite, ir.n_finite),
-                "char_poly": (ir.n_finite + 1,), "rhs": (n_states,), "jacobian": (n_states, n_states),
-                "law_rates": (n_law,)}
+                "char_poly": (ir.n_finite + 1,), "rhs": (n_states,), "jacobian": (n_states, n_states)}
     assert set(ir.functions) >= set(expected) | {"validity"}
     for name, shape in expected.items():
         function = ir.functions[name]

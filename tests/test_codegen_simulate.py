@@ -76,14 +76,16 @@ def test_law_simulation_matches_adaptive_integrator(ostermeyer):
     ref = solve_ivp(rates, (0, t[-1]), [0.3, 20.0], t_eval=t, rtol=1e-12, atol=1e-12).y
     # the scheme interpolates the sampled inputs linearly: error O(dt^2 |u''|)
     assert np.abs(states - ref).max() / np.abs(ref).max() < 1e-5
-    # constant inputs: RK4 itself is exact to 1e-10 against the closed-form steady state
+    # constant inputs: the matrix-exponential steps are exact against the closed-form steady state
     const = simulate_law(model, law, [0.3, 20.0], np.vstack([np.full(20001, 10.0), np.ones(20001)]), 0.01)
     T_ss = T0 + ep * 10.0
     assert abs(const[1, -1] - T_ss) < 1e-9 * T_ss
     assert abs(const[0, -1] - ga * T_ss / (be + 10.0)) < 1e-9
 
 
-def test_law_simulation_c_numpy_and_batch_agree(ostermeyer):
+def test_law_simulation_c_numpy_and_batch_agree(ostermeyer, monkeypatch):
+    from modelgen.lawsim import exponential
+
     model, _ = ostermeyer
     _, u = law_inputs(501)
     rng = np.random.default_rng(2)
@@ -91,11 +93,12 @@ def test_law_simulation_c_numpy_and_batch_agree(ostermeyer):
     q = np.array([[model.parameters[k] for k in names]]) * rng.uniform(0.8, 1.2, (4, 6))
     x0 = np.array([[0.3, 20.0]]) * rng.uniform(0.8, 1.2, (4, 2))
     uu = np.stack([u * f for f in rng.uniform(0.8, 1.2, 4)])
-    c = simulate_batch(model, q, x0, uu, 0.01, backend="c")
-    n = simulate_batch(model, q, x0, uu, 0.01, backend="numpy")
+    c = simulate_batch(model, q, x0, uu, 0.01)
+    one = simulate_law(model, q[2], x0[2], uu[2], 0.01)
+    monkeypatch.setattr(exponential, "_sweep_kernel", lambda: None)     # the prefix scan in NumPy
+    n = simulate_batch(model, q, x0, uu, 0.01)
     assert c.shape == (4, 2, 501)
     assert np.abs(c - n).max() <= 1e-12 * np.abs(n).max()
-    one = simulate_law(model, q[2], x0[2], uu[2], 0.01)
     assert np.array_equal(one, c[2])
 
 

@@ -8,7 +8,7 @@ import pytest
 import modelgen
 from modelgen.data import Application
 from modelgen.data import synth
-from modelgen.identify.bands import LawSimulator, simulator
+from modelgen.identify.bands import simulator
 from modelgen.identify.fit import ApplicationFit, BatchRefit, fit_application, fit_procedure, prepare
 
 NAMES = ("alpha", "beta", "gamma", "delta", "epsilon", "T0")
@@ -213,32 +213,33 @@ def test_fits_pickle_and_map_over_an_executor(prepared, law):
     assert set(back.trace["measured"]) == set(back.trace["simulated"]) == {"mu", "T_p"}
 
 
-def test_exact_discretisation_matches_fine_rk4(law):
+def test_exact_discretisation_matches_a_fine_step(law):
     sim = simulator(law)
-    rk4 = LawSimulator(**{**{k: getattr(sim, k) for k in ("name", "states", "inputs", "params", "symbols", "rates")},
-                          "A": None, "b": None})
     dt = 0.01
     t = np.arange(0, 30, dt)
     Fn = 300 * (0.2 + 0.8 * np.clip(t / 3, 0, 1))
     v = np.full_like(t, 2.0)
     p = np.array([1e-4, 3000.0, 10.7, 0.08, 0.04, 110.0])
-    fast = sim.simulate(p, [0.35, 90.0], np.array([Fn, v]), dt, backend="numpy")
+    fast = sim.simulate(p, [0.35, 90.0], np.array([Fn, v]), dt)
     fine_t = np.arange(0, t[-1] + 1e-9, dt / 10)
-    fine = rk4.simulate(p, [0.35, 90.0], np.array([np.interp(fine_t, t, Fn), np.full_like(fine_t, 2.0)]),
-                        dt / 10, backend="numpy")[:, ::10]
+    fine = sim.simulate(p, [0.35, 90.0], np.array([np.interp(fine_t, t, Fn), np.full_like(fine_t, 2.0)]),
+                        dt / 10)[:, ::10]
     np.testing.assert_allclose(fast, fine, rtol=2e-6)
 
 
-def test_generated_simulator_agrees_when_compiled(law):
+def test_compiled_composition_agrees_with_the_prefix_scan(law, monkeypatch):
+    from modelgen.lawsim import exponential
+
     sim = simulator(law)
-    if not sim._generated_simulator():
-        pytest.skip("no compiled friction-law simulator on this machine")
+    if exponential._sweep_kernel() is None:
+        pytest.skip("no C compiler on this machine")
     dt = 0.01
     t = np.arange(5000) * dt
     u = np.array([300 * (0.1 + 0.9 * np.clip(t / 3, 0, 1)), np.full_like(t, 2.0)])
     p = np.array([1e-4, 3000.0, 10.7, 0.08, 0.04, 110.0])
-    np.testing.assert_allclose(sim.simulate(p, [0.35, 90.0], u, dt, backend="c"),
-                               sim.simulate(p, [0.35, 90.0], u, dt, backend="numpy"), rtol=1e-6)
+    compiled = sim.simulate(p, [0.35, 90.0], u, dt)
+    monkeypatch.setattr(exponential, "_sweep_kernel", lambda: None)
+    np.testing.assert_allclose(compiled, sim.simulate(p, [0.35, 90.0], u, dt), rtol=1e-12)
 
 
 def test_output_error_refinement_never_worsens_the_simulation(prepared):

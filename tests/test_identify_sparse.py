@@ -20,7 +20,7 @@ def noise_free():
     t = np.arange(0.0, 200.0, dt)
     r = 250 + 2250 * (0.5 - 0.5 * np.cos(2 * np.pi * t / 80)) ** 2 + 300 * np.sin(2 * np.pi * t / 13) ** 2
     Fn = np.full_like(t, 300.0)
-    mu, T = simulator(law).simulate(TRUE, [0.3, 60.0], np.array([Fn, r / Fn]), dt, backend="numpy")
+    mu, T = simulator(law).simulate(TRUE, [0.3, 60.0], np.array([Fn, r / Fn]), dt)
     return dt, r, mu, T
 
 

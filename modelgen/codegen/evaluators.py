@@ -57,7 +57,7 @@ def cache_folder(model) -> Path:
 #: names every generated NumPy module defines (checked on load)
 REQUIRED = ("PARAMETERS", "DEFAULTS", "MAD_COORDS", "STATES", "N_FINITE", "REASONS", "LAW_PARAMETERS",
             "LAW_STATES", "LAW_INPUTS", "point", "equilibrium", "matrices", "state_matrix", "char_poly", "rhs",
-            "jacobian", "law_rates")
+            "jacobian")
 
 
 class CorruptEntry(Exception):
@@ -310,26 +310,6 @@ class NumpyEvaluator(GeneratedEvaluator):
     def _jacobian(self, y, p, out):
         self.module.jacobian(y, p, out)
 
-    def law_simulate(self, q: np.ndarray, s0: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
-        """RK4 of the friction law alone: ``q`` (B, n_q), ``s0`` (B, n_s), ``u`` (B, n_in, T) -> (B, n_s, T).
-
-        Same scheme as the compiled loop, vectorised over the batch.
-        """
-        out = np.empty((u.shape[0], len(self.law_state_names), u.shape[2]))
-        rates, s, qT = self.module.law_rates, s0.T.copy(), q.T.copy()
-        k = [np.empty_like(s) for _ in range(4)]
-        out[:, :, 0] = s.T
-        for t in range(u.shape[2] - 1):
-            u0, u1 = u[:, :, t].T, u[:, :, t + 1].T
-            uh = 0.5 * (u0 + u1)
-            rates(qT, s, u0, k[0])
-            rates(qT, s + 0.5 * dt * k[0], uh, k[1])
-            rates(qT, s + 0.5 * dt * k[1], uh, k[2])
-            rates(qT, s + dt * k[2], u1, k[3])
-            s = s + dt / 6.0 * (k[0] + 2.0 * k[1] + 2.0 * k[2] + k[3])
-            out[:, :, t + 1] = s.T
-        return out
-
 
 class CEvaluator(GeneratedEvaluator):
     """The compiled library: every batch loop runs inside C (OpenMP where available)."""
@@ -400,13 +380,6 @@ class CEvaluator(GeneratedEvaluator):
 
     def _jacobian(self, y, p, out):
         self._fn["jacobian"](_ptr(y), _ptr(p), _ptr(out), y.shape[1])
-
-    def law_simulate(self, q: np.ndarray, s0: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
-        """RK4 of the friction law alone in C: ``q`` (B, n_q), ``s0`` (B, n_s), ``u`` (B, n_in, T) -> (B, n_s, T)."""
-        out = np.empty((u.shape[0], len(self.law_state_names), u.shape[2]))
-        self._fn["law_simulate"](q.ctypes.data, s0.ctypes.data, u.ctypes.data, u.shape[2], float(dt),
-                                 out.ctypes.data, u.shape[0])
-        return out
 
 
 def _library(model, folder: Path, backend: str) -> CLibrary | None:

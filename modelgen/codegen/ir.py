@@ -177,9 +177,4 @@ def build_ir(sym) -> ModelIR:
     rhs = sp.Matrix(sym.rhs)
     add("rhs", _function("rhs", _flat(rhs.xreplace(py)), (ns,), "t"))
     add("jacobian", _function("jacobian", _flat(rhs.jacobian(list(sym.states)).xreplace(py)), (ns, ns), "t"))
-    q = _slots("q", law.params)
-    s = _slots("s", law.states)
-    u = _slots("u", law.inputs)
-    rates = sp.Matrix(law.rates) if len(law.states) else sp.zeros(0, 1)
-    add("law_rates", _function("law_rates", _flat(rates.xreplace({**q, **s, **u})), (len(law.states),), "t"))
     return ir

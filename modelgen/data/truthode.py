@@ -40,11 +40,10 @@ def scalar_functions(source: str):
     from ..symbolic.derive import friction_law
     from ..symbolic.spec import read_law
 
-    from .truthlaw import SYMBOLIC
 
     key = (source, hashlib.sha256(Path(source).read_bytes()).hexdigest())
     if key not in _SCALAR:
-        law = SYMBOLIC.get(key) or friction_law(read_law(Path(source)))[0]
+        law = friction_law(read_law(Path(source)))[0]
         states, inputs, params = list(law.states), list(law.inputs), list(law.params)
         args = [sp.Symbol("x"), sp.Symbol("u"), sp.Symbol("p")]
         vec = {s: sp.Indexed(sp.IndexedBase("x"), i) for i, s in enumerate(states)}

@@ -395,7 +395,7 @@ class EquationError(Estimator):
             return
         p = np.array([self.params_[k] for k in sim.params])
         x0 = np.array([values[s][0] for s in law.states])
-        simulated = sim.simulate(p, x0, inputs, signals.dt, backend="auto")
+        simulated = sim.simulate(p, x0, inputs, signals.dt)
         if not np.all(np.isfinite(simulated)):
             self.status_, self.reason_ = "failed", "the fitted law diverges when simulated over the application"
             return

@@ -24,8 +24,6 @@ INTERFACE = (
     CFunction("is_stable", (_P, ("signed char *", "out"), _N)),
     CFunction("rhs", (("const double *", "y"), _P, ("double *", "out"), _N)),
     CFunction("jacobian", (("const double *", "y"), _P, ("double *", "out"), _N)),
-    CFunction("law_simulate", (("const double *", "q"), ("const double *", "x0"), ("const double *", "u"),
-                               ("long", "steps"), ("double", "dt"), ("double *", "out"), ("long", "batch")), wrap=5),
     CFunction("set_threads", (("int", "n_threads"),)),
 )
 
