@@ -49,15 +49,16 @@ def current(law: Path, seed: int = 0):
 
 @contextlib.contextmanager
 def _previous_generator():
-    from modelgen.data import synth, truthlaw
+    from modelgen.data import synth
+    from modelgen.lawsim import exponential
 
-    saved = synth.NONLINEAR_METHOD, truthlaw.CHUNK_ELEMENTS, truthlaw.Integrator._steady_shared
-    synth.NONLINEAR_METHOD, truthlaw.CHUNK_ELEMENTS = "ere", 0
-    truthlaw.Integrator._steady_shared = lambda self, *args: None
+    saved = synth.NONLINEAR_METHOD, exponential.CHUNK_ELEMENTS, exponential.Integrator._steady_shared
+    synth.NONLINEAR_METHOD, exponential.CHUNK_ELEMENTS = "ere", 0
+    exponential.Integrator._steady_shared = lambda self, *args: None
     try:
         yield
     finally:
-        synth.NONLINEAR_METHOD, truthlaw.CHUNK_ELEMENTS, truthlaw.Integrator._steady_shared = saved
+        synth.NONLINEAR_METHOD, exponential.CHUNK_ELEMENTS, exponential.Integrator._steady_shared = saved
 
 
 def reference(law: Path, seed: int = 0):
