@@ -20,12 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import UserError
-from ..lawsim import hold as _hold
+from ..lawsim.stiff import ATOL, RTOL, application
 
-#: tolerances of the per-application integration (relative; absolute per unit of the state's scale)
-RTOL = 1e-9
-ATOL = 1e-12
+#: the per-application integration (kept under its former name)
+_application = application
 
 _SCALAR: dict = {}
 
@@ -83,7 +81,7 @@ def carry_over(integrator, first, pause, temperature_index, ambient: float, cool
         m = int(integrator.n_samples[app])
         U = np.array([a[0] for a in integrator.inputs(np.array([app]), np.arange(m))]).reshape(-1, m)
         p = [float(np.ravel(v)[0]) for v in integrator._p(np.array([app]), shape_tail=0)]
-        X = _application(f, jac, x, U, p, dt, rtol, atol, law, app)
+        X = application(f, jac, x, U, p, dt, rtol, atol, law, app)
         if store is not None:
             lo = int(offsets[app])
             for i in range(n):
@@ -94,44 +92,3 @@ def carry_over(integrator, first, pause, temperature_index, ambient: float, cool
         if temperature_index is not None:
             x[temperature_index] = ambient + (x[temperature_index] - ambient) * cool[app]
     return starts
-
-
-def _application(f, jac, x0, U, p, dt, rtol, atol, law, app, hold: str = _hold.DEFAULT) -> np.ndarray:
-    """States (m, n) at the m samples of one application (inputs U (n_u, m) between samples
-    as ``hold`` says)."""
-    from scipy.integrate import odeint
-
-    m = U.shape[1]
-    if m < 2:
-        return np.asarray(x0, dtype=np.float64)[None, :]
-    rows = U.T.tolist()
-    slopes = (np.diff(U, axis=1).T / dt).tolist()
-    last = m - 2
-    linear = hold == "linear"
-
-    def u_at(t):
-        k = min(max(int(t / dt), 0), last)
-        if not linear:
-            return rows[k]
-        s = t - k * dt
-        return [a + s * b for a, b in zip(rows[k], slopes[k])]
-
-    def rhs(y, t):
-        return f(y, u_at(t), p)
-
-    def dfun(y, t):
-        return jac(y, u_at(t), p)
-
-    t = np.arange(m) * dt
-    scale = np.maximum(np.abs(np.asarray(x0, dtype=np.float64)), 1.0)
-    with np.errstate(all="ignore"):
-        try:
-            X, info = odeint(rhs, x0, t, Dfun=dfun, rtol=rtol, atol=atol * scale, mxstep=100000,
-                             full_output=True, tfirst=False)
-        except (ValueError, OverflowError, ZeroDivisionError) as exc:
-            raise UserError(f"law {law.name!r}: the states leave the law's domain in application {app + 1} "
-                            f"({exc})", source=law.source) from None
-    if info.get("message") != "Integration successful." or not np.all(np.isfinite(X)):
-        raise UserError(f"law {law.name!r}: the integration of application {app + 1} failed "
-                        f"({info.get('message', 'non-finite states')})", source=law.source)
-    return X

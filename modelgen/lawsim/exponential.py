@@ -306,10 +306,12 @@ def integrate(law, params, x0, inputs, dt: float, diverged: str = "raise") -> np
 
     ``law``: anything :func:`~.unit.law_unit` takes; ``params`` (B, n_params) in the law's
     order; ``x0`` (B, n_states); ``inputs`` (B, n_inputs, T) sampled every ``dt`` s.
-    The steps are :class:`Integrator`'s. For a law linear in its states the step maps of
+    A law linear in its states takes :class:`Integrator`'s exact steps: the step maps of
     every sample step (computed at once per time chunk) are composed by a compiled
     sequential sweep (``csrc/mg_law.c``: the generator's order of operations), or without
-    a C compiler by prefix products (log2 of the chunk's length vectorised rounds).
+    a C compiler by prefix products (log2 of the chunk's length vectorised rounds). Any
+    other law is integrated per application by the stiff integration of :mod:`.stiff`
+    (LSODA with the exact Jacobian, the generator's own for such laws).
     ``diverged``: ``"raise"`` (a UserError naming the law) or ``"nan"`` (a diverging
     or too stiff law gives NaN states: a fitted law that does not relax).
     """
@@ -328,21 +330,26 @@ def integrate(law, params, x0, inputs, dt: float, diverged: str = "raise") -> np
         k = np.minimum(np.asarray(k), T - 1)
         return [u[apps, i][:, k] for i in range(u.shape[1])]
 
-    integ = Integrator(unit, np.full(B, T), dt, p, feed)
-    try:
-        with np.errstate(over="ignore", invalid="ignore"):
-            if unit.linear:
-                _compose(integ, x, out)
-            else:
-                store = [np.empty((1, B * T)) for _ in range(n)]
-                integ.sweep(np.arange(B), [x[:, i][None, :] for i in range(n)], store=store,
-                            offsets=np.arange(B + 1) * T)
-                out[...] = np.stack([s.reshape(B, T) for s in store], axis=1)
-    except UserError:
-        if diverged == "raise":
-            raise
-        out[:, :, 1:] = np.nan
+    if not unit.linear:
+        _stiff(unit, q, x, u, dt, diverged, out)
+        return out
+    with np.errstate(over="ignore", invalid="ignore"):
+        _compose(Integrator(unit, np.full(B, T), dt, p, feed), x, out)
     return out
+
+
+def _stiff(unit, q, x, u, dt: float, diverged: str, out: np.ndarray) -> None:
+    """A nonlinear law: each application by the stiff integration of :mod:`.stiff`."""
+    from .stiff import ATOL, RTOL, application, unit_functions
+
+    f, jac = unit_functions(unit)
+    for b in range(out.shape[0]):
+        try:
+            out[b] = application(f, jac, x[b], u[b], list(q[b]), dt, RTOL, ATOL, unit, b).T
+        except UserError:
+            if diverged == "raise":
+                raise
+            out[b, :, 0], out[b, :, 1:] = x[b], np.nan
 
 
 @functools.lru_cache(maxsize=1)
