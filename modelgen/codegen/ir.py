@@ -10,9 +10,6 @@ slot       meaning                                array (component-major)
 ``p_j``    model parameter j                      ``p[j*n + i]`` (set i of n)
 ``e_j``    equilibrium value of MAD coordinate j  per-set local ``e[j]``
 ``y_j``    first-order state j                    ``y[j*n + i]``
-``q_j``    friction-law parameter j               ``q[j]`` (one set)
-``s_j``    friction-law state j                   local ``s[j]``
-``u_j``    friction-law input j (F_n, v_r)        local ``u[j]``
 =========  =====================================  ==============================
 
 Printers map slot names to array expressions, so parameters never print as names.

@@ -2,9 +2,14 @@
 
 * :mod:`.hold` — the input convention between samples (``linear`` / ``zoh``), shared by
   the generator, the fits and this simulator;
-* :mod:`.compiled` — the law as NumPy functions;
+* :mod:`.unit` — a law as a compiled unit (its generated module in the cache, keyed by
+  the law file's hash);
+* :mod:`.exponential` — the one friction-law integrator at a fixed sample step (exact
+  matrix-exponential steps, :mod:`.expm`; :mod:`.stiff` for laws nonlinear in their
+  states), used by the generator, the fits and :mod:`modelgen.codegen.simulate`;
+* :mod:`.compiled` — the law as NumPy functions for :func:`simulate_law`;
 * :mod:`.steady` — start states at the first input;
-* :mod:`.integrate` — adaptive integration along the inputs;
+* :mod:`.integrate` — adaptive integration along any inputs to a stated tolerance;
 * :mod:`.api` — :func:`simulate_law` and the inputs file.
 """
 

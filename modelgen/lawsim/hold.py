@@ -6,12 +6,12 @@ conventions exist and every integrator of the project uses one of these, by name
 
 * ``"linear"`` — the input varies linearly from ``u_k`` at ``t_k`` to ``u_{k+1}`` at
   ``t_{k+1}`` (a sampled continuous signal: a measured speed, a force ramp). This is the
-  convention of the fits (:mod:`modelgen.identify.casadi_law`, :mod:`modelgen.identify.bands`,
-  the generated simulator of :mod:`modelgen.codegen.simulate`: RK4 stages at ``u_k``,
-  ``(u_k + u_{k+1})/2`` and ``u_{k+1}``) and of the synthetic generator
-  (:mod:`modelgen.data.truthlaw`: exact steps at the interval's mean input, Rosenbrock
-  sub-steps at the interpolated input). :data:`DEFAULT` is this one, so data made by the
-  generator are fitted with the convention they were made with.
+  convention of the fits (:mod:`modelgen.identify.casadi_law`: RK4 stages at ``u_k``,
+  ``(u_k + u_{k+1})/2`` and ``u_{k+1}``) and of the one integrator
+  (:mod:`modelgen.lawsim.exponential`: exact steps at the interval's mean input; LSODA
+  along the interpolated input), which simulates the fits and makes the synthetic data.
+  :data:`DEFAULT` is this one, so data made by the generator are fitted with the
+  convention they were made with.
 * ``"zoh"`` — zero-order hold: ``u_k`` holds on ``[t_k, t_{k+1})`` and the input jumps at
   ``t_{k+1}`` (a commanded schedule: a velocity step at ``t_k`` starts exactly there; the
   convention of rsfmodel's load-point velocity). A step written as two samples becomes a
