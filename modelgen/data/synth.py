@@ -864,7 +864,8 @@ def _default_path() -> Path:
     here, package = Path(__file__).parent, Path(__file__).parent.parent
     sources = [here / f"{name}.py" for name in ("synth", "procfile", "schedule", "truthlaw", "artefacts")]
     sources += [package / "symbolic" / f"{name}.py" for name in ("derive", "expressions", "spec")]
-    sources += [package / "lawsim" / f"{name}.py" for name in ("unit", "exponential", "expm", "hold", "steady")]
+    sources += [package / "lawsim" / f"{name}.py" for name in ("unit", "exponential", "expm", "stiff", "hold",
+                                                                 "steady")]
     sources += [spec.path, spec.schedule.path, spec.law.path]
     arguments = json.dumps({"version": GENERATOR_VERSION, **DEFAULT_ARGS}, sort_keys=True)
     digest = staleness.inputs_hash([(p.name, p) for p in sources], extra=arguments.encode())

@@ -11,8 +11,8 @@ Integration.  The law is compiled from its own expressions
 project's one friction-law integrator, :func:`modelgen.lawsim.exponential.integrate`: for
 a law linear in its states (Ostermeyer once ``r(t)`` is known, the ageing law) every
 sample step is exact with the inputs held at their interval means (the matrix
-exponential of :mod:`modelgen.lawsim.expm`), composed by a prefix scan; other laws take
-exponential Rosenbrock-Euler sub-steps chosen by step doubling. The inputs are read as
+exponential of :mod:`modelgen.lawsim.expm`), composed in C; other laws are integrated
+by LSODA with the exact Jacobian (:mod:`modelgen.lawsim.stiff`). The inputs are read as
 linear between samples (:data:`INPUT_HOLD`, the shared convention of
 :mod:`modelgen.lawsim.hold`), as the synthetic generator makes them — with the same steps.
 """

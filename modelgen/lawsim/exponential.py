@@ -13,11 +13,16 @@ state, input and parameter an array over applications), stepping from sample to 
   exponential Rosenbrock-Euler step, exact for such a law — with the matrix exponential of
   :mod:`.expm`. Stiffness costs nothing; against inputs that vary linearly inside a step
   the error is second order in the step.
-* **nonlinear laws**: the exponential Rosenbrock-Euler method ``x <- x + h phi1(h J) f``
-  (J the exact Jacobian, inputs interpolated to the sub-step midpoint), stable for stiff
-  laws and second order; every sample step is cut into sub-steps chosen by step doubling
-  so that the stored states agree with twice as many sub-steps to :data:`NONLINEAR_RTOL`,
-  and the accepted pair is extrapolated (Richardson: third order).
+* **nonlinear laws**: :func:`integrate` and the generator (:mod:`modelgen.data.truthode`)
+  integrate each application by LSODA with the exact Jacobian (:mod:`.stiff`).
+  :meth:`Integrator.sweep` also steps them, all applications at once, by the exponential
+  Rosenbrock-Euler method ``x <- x + h phi1(h J) f`` (J the exact Jacobian, inputs at the
+  sub-step midpoint; the same step as above, exact for a linear law), every sample step
+  cut into sub-steps chosen by step doubling to :data:`NONLINEAR_RTOL` and the accepted
+  pair extrapolated (Richardson: third order): the previous generator, kept as the
+  reference of ``benchmarks/bench_synth_law.py`` and for a law without a file. The same
+  step integrates the pauses (:class:`modelgen.data.truthlaw.PauseMap`) and relaxes
+  towards a steady state.
 """
 
 from __future__ import annotations
