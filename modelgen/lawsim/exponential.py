@@ -14,13 +14,15 @@ state, input and parameter an array over applications), stepping from sample to 
   :mod:`.expm`. Stiffness costs nothing; against inputs that vary linearly inside a step
   the error is second order in the step.
 * **nonlinear laws**: :func:`integrate` and the generator (:mod:`modelgen.data.truthode`)
-  integrate each application by LSODA with the exact Jacobian (:mod:`.stiff`).
+  integrate each application by LSODA with the exact Jacobian (:mod:`.stiff`); where LSODA
+  fails (a trial state outside the law's domain), :func:`integrate` takes the sweep below.
   :meth:`Integrator.sweep` also steps them, all applications at once, by the exponential
   Rosenbrock-Euler method ``x <- x + h phi1(h J) f`` (J the exact Jacobian, inputs at the
   sub-step midpoint; the same step as above, exact for a linear law), every sample step
   cut into sub-steps chosen by step doubling to :data:`NONLINEAR_RTOL` and the accepted
   pair extrapolated (Richardson: third order): the previous generator, kept as the
-  reference of ``benchmarks/bench_synth_law.py`` and for a law without a file. The same
+  reference of ``benchmarks/bench_synth_law.py``, for a law without a file and where
+  LSODA fails. The same
   step integrates the pauses (:class:`modelgen.data.truthlaw.PauseMap`) and relaxes
   towards a steady state.
 """
@@ -316,7 +318,8 @@ def integrate(law, params, x0, inputs, dt: float, diverged: str = "raise") -> np
     sequential sweep (``csrc/mg_law.c``: the generator's order of operations), or without
     a C compiler by prefix products (log2 of the chunk's length vectorised rounds). Any
     other law is integrated per application by the stiff integration of :mod:`.stiff`
-    (LSODA with the exact Jacobian, the generator's own for such laws).
+    (LSODA with the exact Jacobian, the generator's own for such laws), or where LSODA
+    fails by :meth:`Integrator.sweep`'s exponential Rosenbrock sub-steps.
     ``diverged``: ``"raise"`` (a UserError naming the law) or ``"nan"`` (a diverging
     or too stiff law gives NaN states: a fitted law that does not relax).
     """
@@ -344,17 +347,36 @@ def integrate(law, params, x0, inputs, dt: float, diverged: str = "raise") -> np
 
 
 def _stiff(unit, q, x, u, dt: float, diverged: str, out: np.ndarray) -> None:
-    """A nonlinear law: each application by the stiff integration of :mod:`.stiff`."""
+    """A nonlinear law: each application by the stiff integration of :mod:`.stiff`; where
+    that fails (LSODA does not step back from a trial state outside the law's domain, e.g.
+    a negative ``theta`` under a logarithm), by :meth:`Integrator.sweep`'s Rosenbrock sub-steps."""
     from .stiff import ATOL, RTOL, application, unit_functions
 
     f, jac = unit_functions(unit)
     for b in range(out.shape[0]):
         try:
             out[b] = application(f, jac, x[b], u[b], list(q[b]), dt, RTOL, ATOL, unit, b).T
+            continue
+        except UserError:
+            pass
+        try:
+            out[b] = _rosenbrock(unit, q[b], x[b], u[b], dt)
         except UserError:
             if diverged == "raise":
                 raise
             out[b, :, 0], out[b, :, 1:] = x[b], np.nan
+
+
+def _rosenbrock(unit, q, x, u, dt: float) -> np.ndarray:
+    """States (n, T) of one application by :meth:`Integrator.sweep` (exponential Rosenbrock
+    sub-steps by step doubling)."""
+    n, T = len(unit.states), u.shape[1]
+    integ = Integrator(unit, np.array([T]), dt, {name: q[j:j + 1] for j, name in enumerate(unit.params)},
+                       lambda apps, k: [u[i][None, np.minimum(k, T - 1)] for i in range(u.shape[0])])
+    store = [np.empty((1, T)) for _ in range(n)]
+    with np.errstate(over="ignore", invalid="ignore"):
+        integ.sweep(np.arange(1), [np.array([[v]]) for v in x], store=store, offsets=np.array([0, T]))
+    return np.stack([s[0] for s in store])
 
 
 @functools.lru_cache(maxsize=1)
