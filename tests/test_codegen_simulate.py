@@ -83,9 +83,7 @@ def test_law_simulation_matches_adaptive_integrator(ostermeyer):
     assert abs(const[0, -1] - ga * T_ss / (be + 10.0)) < 1e-9
 
 
-def test_law_simulation_c_numpy_and_batch_agree(ostermeyer, monkeypatch):
-    from modelgen.lawsim import exponential
-
+def test_law_simulation_c_numpy_and_batch_agree(ostermeyer):
     model, _ = ostermeyer
     _, u = law_inputs(501)
     rng = np.random.default_rng(2)
@@ -93,10 +91,9 @@ def test_law_simulation_c_numpy_and_batch_agree(ostermeyer, monkeypatch):
     q = np.array([[model.parameters[k] for k in names]]) * rng.uniform(0.8, 1.2, (4, 6))
     x0 = np.array([[0.3, 20.0]]) * rng.uniform(0.8, 1.2, (4, 2))
     uu = np.stack([u * f for f in rng.uniform(0.8, 1.2, 4)])
-    c = simulate_batch(model, q, x0, uu, 0.01)
+    c = simulate_batch(model, q, x0, uu, 0.01, backend="c")
     one = simulate_law(model, q[2], x0[2], uu[2], 0.01)
-    monkeypatch.setattr(exponential, "_sweep_kernel", lambda: None)     # the prefix scan in NumPy
-    n = simulate_batch(model, q, x0, uu, 0.01)
+    n = simulate_batch(model, q, x0, uu, 0.01, backend="numpy")     # the prefix scan in NumPy
     assert c.shape == (4, 2, 501)
     assert np.abs(c - n).max() <= 1e-12 * np.abs(n).max()
     assert np.array_equal(one, c[2])
@@ -110,3 +107,7 @@ def test_law_simulation_errors(ostermeyer):
         simulate_law(model, {"m": 1.0}, [0.3, 20.0], np.ones((2, 10)), 0.01)
     with pytest.raises(UserError, match="dt"):
         simulate_law(model, {}, [0.3, 20.0], np.ones((2, 10)), 0.0)
+    with pytest.raises(UserError, match="unknown backend"):
+        simulate_law(model, {}, [0.3, 20.0], np.ones((2, 10)), 0.01, backend="fortran")
+    with pytest.raises(UserError, match="no such law file"):
+        simulate_law("no_such_law", {}, [0.3, 20.0], np.ones((2, 10)), 0.01)

@@ -70,16 +70,23 @@ def _law_params(unit, defaults, params, batch: int | None) -> np.ndarray:
     return q
 
 
-def simulate_batch(law, params, x0, inputs, dt: float) -> np.ndarray:
+#: the values of ``backend``: "numpy" composes a linear law's steps in NumPy, the others in C when it builds
+BACKENDS = ("auto", "c", "numpy")
+
+
+def simulate_batch(law, params, x0, inputs, dt: float, backend: str = "auto") -> np.ndarray:
     """Integrate B applications at once.
 
     ``law``: see :func:`resolve_law`; ``params``: (B, n_law_params) in the law's parameter
     order (or a mapping of (B,) arrays; missing ones take their defaults); ``x0``:
     (B, n_states); ``inputs``: (B, n_inputs, T) in the law's input order, sampled every
-    ``dt`` seconds. Returns (B, n_states, T).
+    ``dt`` seconds. Returns (B, n_states, T). ``backend``: see :data:`BACKENDS` (the
+    results agree to 1e-13).
     """
     from ..lawsim.exponential import integrate
 
+    if backend not in BACKENDS:
+        raise UserError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
     unit, defaults = resolve_law(law)
     u = np.ascontiguousarray(inputs, dtype=np.float64)
     if u.ndim != 3 or u.shape[1] != len(unit.inputs):
@@ -92,13 +99,13 @@ def simulate_batch(law, params, x0, inputs, dt: float) -> np.ndarray:
         return np.empty((batch, len(unit.states), steps))
     if not np.isfinite(dt) or dt <= 0:
         raise UserError(f"time step dt must be positive, got {dt}")
-    return integrate(unit, q, s0, u, float(dt))
+    return integrate(unit, q, s0, u, float(dt), compiled=backend != "numpy")
 
 
-def simulate_law(law, params, x0, inputs, dt: float) -> np.ndarray:
+def simulate_law(law, params, x0, inputs, dt: float, backend: str = "auto") -> np.ndarray:
     """Integrate one application: ``params`` (n_law_params,) or mapping, ``x0`` (n_states,),
     ``inputs`` (n_inputs, T) sampled every ``dt`` s. Returns states (n_states, T)."""
     u = np.asarray(inputs, dtype=np.float64)
     if u.ndim != 2:
         raise UserError(f"inputs must have shape (n_inputs, T), got {u.shape}")
-    return simulate_batch(law, params, np.asarray(x0, dtype=np.float64)[None], u[None], dt)[0]
+    return simulate_batch(law, params, np.asarray(x0, dtype=np.float64)[None], u[None], dt, backend)[0]

@@ -308,7 +308,7 @@ def _held(J: list, f: list, fixed: dict) -> tuple[list, list]:
 SCAN_ELEMENTS = 1 << 16
 
 
-def integrate(law, params, x0, inputs, dt: float, diverged: str = "raise") -> np.ndarray:
+def integrate(law, params, x0, inputs, dt: float, diverged: str = "raise", compiled: bool = True) -> np.ndarray:
     """States (B, n_states, T) of B applications of equal length, integrated from ``x0``.
 
     ``law``: anything :func:`~.unit.law_unit` takes; ``params`` (B, n_params) in the law's
@@ -321,7 +321,8 @@ def integrate(law, params, x0, inputs, dt: float, diverged: str = "raise") -> np
     (LSODA with the exact Jacobian, the generator's own for such laws), or where LSODA
     fails by :meth:`Integrator.sweep`'s exponential Rosenbrock sub-steps.
     ``diverged``: ``"raise"`` (a UserError naming the law) or ``"nan"`` (a diverging
-    or too stiff law gives NaN states: a fitted law that does not relax).
+    or too stiff law gives NaN states: a fitted law that does not relax). ``compiled``:
+    False composes a linear law's steps by the NumPy prefix scan even where C is available.
     """
     unit = law_unit(law)
     u = np.asarray(inputs, dtype=np.float64)
@@ -342,7 +343,7 @@ def integrate(law, params, x0, inputs, dt: float, diverged: str = "raise") -> np
         _stiff(unit, q, x, u, dt, diverged, out)
         return out
     with np.errstate(over="ignore", invalid="ignore"):
-        _compose(Integrator(unit, np.full(B, T), dt, p, feed), x, out)
+        _compose(Integrator(unit, np.full(B, T), dt, p, feed), x, out, compiled)
     return out
 
 
@@ -396,13 +397,13 @@ def _sweep_kernel():
     return fns["mg_affine_sweep"]
 
 
-def _compose(integ: Integrator, x: np.ndarray, out: np.ndarray) -> None:
+def _compose(integ: Integrator, x: np.ndarray, out: np.ndarray, compiled: bool = True) -> None:
     """The exact steps of a linear law composed in time, chunk by chunk: by the compiled
     sequential sweep (``csrc/mg_law.c``), or without a C compiler by prefix products."""
     B, n, T = out.shape
     apps = np.arange(B)
     out[:, :, 0] = x
-    kernel = _sweep_kernel()
+    kernel = _sweep_kernel() if compiled else None
     z = np.concatenate([x, np.ones((B, 1))], axis=1)[:, :, None]          # (B, n + 1, 1)
     K = max(2, SCAN_ELEMENTS // B)
     for k0 in range(0, T - 1, K):
