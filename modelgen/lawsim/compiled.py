@@ -1,8 +1,9 @@
 """A friction law of a law file as NumPy functions of (states, inputs, parameters).
 
-Built from the law's symbolic form (:func:`modelgen.symbolic.derive.friction_law`: parsed
-expressions → sympy → ``lambdify``; the user's text is never evaluated). Used by
-:mod:`.integrate` and :mod:`.steady`.
+The rates and their Jacobian are the law's compiled unit (:func:`.unit.law_unit`, keyed by
+the law's content); the coefficient and the definitions are evaluated from the law's
+symbolic form (:func:`modelgen.symbolic.derive.friction_law`: parsed expressions → sympy →
+``lambdify``; the user's text is never evaluated). Used by :mod:`.integrate` and :mod:`.steady`.
 """
 
 from __future__ import annotations
@@ -31,16 +32,16 @@ class LawFunctions:
     defaults: dict
     units: dict
     measured: dict
-    _rates: object
-    _jac: object
+    _unit: object
     _out: object
 
     def rates(self, x, u, p) -> np.ndarray:
-        return np.array(self._rates(*x, *u, *p), dtype=np.float64).reshape(len(self.states))
+        return np.array(self._unit._rates(*x, *u, *p), dtype=np.float64).reshape(len(self.states))
 
     def jacobian(self, x, u, p) -> np.ndarray:
         n = len(self.states)
-        return np.array(self._jac(*x, *u, *p), dtype=np.float64).reshape(n, n)
+        J = self._unit.jacobian(list(x), list(u), list(p))
+        return np.array([[0.0 if e is None else e for e in row] for row in J], dtype=np.float64).reshape(n, n)
 
     def outputs(self, X, U, p) -> dict:
         T = np.shape(X)[1] if len(X) else np.shape(U)[1]
@@ -57,13 +58,15 @@ def law_functions(law) -> LawFunctions:
     from ..symbolic.derive import FrictionLaw, friction_law
     from ..symbolic.spec import LawSpec, read_law
 
+    from .unit import law_unit
+
     if not isinstance(law, FrictionLaw):
         spec = law if isinstance(law, LawSpec) else read_law(Path(law))
-        law = friction_law(spec)[0]
+        unit, law = law_unit(spec), friction_law(spec)[0]
+    else:
+        unit = law_unit(law)
     states, inputs, params = list(law.states), list(law.inputs), list(law.params)
     args = states + inputs + params
-    rates = list(law.rates) if states else []
-    J = sp.Matrix(rates).jacobian(states) if states else sp.zeros(0, 0)
     coefficient = law.coefficient
     name = str(coefficient) if coefficient in set(states) | set(params) else "coefficient"
     definitions = [str(d) for d in law.definitions if str(d) not in {str(s) for s in args}]
@@ -76,5 +79,4 @@ def law_functions(law) -> LawFunctions:
         name=law.name, source=str(getattr(law, "source", "")), params=tuple(map(str, params)),
         states=tuple(map(str, states)), inputs=tuple(map(str, inputs)), definitions=tuple(definitions),
         coefficient_name=name, defaults=dict(law.defaults), units=dict(law.units), measured=dict(law.measured),
-        _rates=fn(rates), _jac=fn([J[i, j] for i in range(len(states)) for j in range(len(states))]),
-        _out=fn(outs))
+        _unit=unit, _out=fn(outs))
