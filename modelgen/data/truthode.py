@@ -16,7 +16,6 @@ linear interpolation), so the data are made as the fits read them.
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 
@@ -25,42 +24,13 @@ from ..lawsim.stiff import ATOL, RTOL, application
 #: the per-application integration (kept under its former name)
 _application = application
 
-_SCALAR: dict = {}
+def scalar_functions(law):
+    """``(rates, jacobian)`` of a law (anything :func:`modelgen.lawsim.unit.law_unit` takes) as
+    functions of Python floats ``(x list, u list, p list) -> list`` (its compiled unit's,
+    lambdified with the ``math`` module where the law's functions have a counterpart there)."""
+    from ..lawsim.unit import law_unit
 
-
-def scalar_functions(source: str):
-    """``(rates, jacobian)`` of the law file ``source`` as functions of Python floats
-    ``(x list, u list, p list) -> list`` (lambdified with the ``math`` module; memoised by content)."""
-    import hashlib
-
-    import sympy as sp
-
-    from ..symbolic.derive import friction_law
-    from ..symbolic.spec import read_law
-
-
-    key = (source, hashlib.sha256(Path(source).read_bytes()).hexdigest())
-    if key not in _SCALAR:
-        law = friction_law(read_law(Path(source)))[0]
-        states, inputs, params = list(law.states), list(law.inputs), list(law.params)
-        args = [sp.Symbol("x"), sp.Symbol("u"), sp.Symbol("p")]
-        vec = {s: sp.Indexed(sp.IndexedBase("x"), i) for i, s in enumerate(states)}
-        vec.update({s: sp.Indexed(sp.IndexedBase("u"), i) for i, s in enumerate(inputs)})
-        vec.update({s: sp.Indexed(sp.IndexedBase("p"), i) for i, s in enumerate(params)})
-        rates = [r.xreplace(vec) for r in law.rates]
-        J = sp.Matrix(list(law.rates)).jacobian(states).xreplace(vec)
-        rows = [[J[i, j] for j in range(len(states))] for i in range(len(states))]
-        f = sp.lambdify(args, rates, modules="math", cse=True)
-        jac = sp.lambdify(args, rows, modules="math", cse=True)
-        try:
-            f([1.0] * len(states), [1.0] * len(inputs), [1.0] * len(params))
-        except (NameError, TypeError, AttributeError):   # a function without a math counterpart
-            f = sp.lambdify(args, rates, modules="numpy", cse=True)
-            jac = sp.lambdify(args, rows, modules="numpy", cse=True)
-        except (ArithmeticError, ValueError):              # outside the law's domain at 1: fine
-            pass
-        _SCALAR[key] = (f, jac)
-    return _SCALAR[key]
+    return law_unit(law).scalar()
 
 
 def carry_over(integrator, first, pause, temperature_index, ambient: float, cooling_rate: float, store=None,
@@ -70,7 +40,7 @@ def carry_over(integrator, first, pause, temperature_index, ambient: float, cool
     ``pause_map``: the states that follow the law's own rates in a pause, a
     :class:`.truthlaw.PauseMap`, applied as there: before the temperature cools)."""
     law = integrator.law
-    f, jac = scalar_functions(law.source)
+    f, jac = scalar_functions(law)
     n, n_apps = len(law.states), len(integrator.n_samples)
     dt = integrator.dt
     starts = np.empty((n, n_apps))

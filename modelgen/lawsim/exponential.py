@@ -351,9 +351,9 @@ def _stiff(unit, q, x, u, dt: float, diverged: str, out: np.ndarray) -> None:
     """A nonlinear law: each application by the stiff integration of :mod:`.stiff`; where
     that fails (LSODA does not step back from a trial state outside the law's domain, e.g.
     a negative ``theta`` under a logarithm), by :meth:`Integrator.sweep`'s Rosenbrock sub-steps."""
-    from .stiff import ATOL, RTOL, application, unit_functions
+    from .stiff import ATOL, RTOL, application
 
-    f, jac = unit_functions(unit)
+    f, jac = unit.scalar()
     for b in range(out.shape[0]):
         try:
             out[b] = application(f, jac, x[b], u[b], list(q[b]), dt, RTOL, ATOL, unit, b).T

@@ -24,21 +24,6 @@ RTOL = 1e-9
 ATOL = 1e-12
 
 
-def unit_functions(unit):
-    """``(rates, jacobian)`` of a :class:`~.unit.LawUnit` as functions of float lists
-    ``(x, u, p) -> list`` (structural zeros of the Jacobian filled in)."""
-    n = len(unit.states)
-
-    def rates(x, u, p):
-        return [float(np.ravel(v)[0]) for v in unit.rates(list(x), u, p)]
-
-    def jacobian(x, u, p):
-        J = unit.jacobian(list(x), u, p)
-        return [[0.0 if e is None else float(np.ravel(e)[0]) for e in row] for row in J] if n else []
-
-    return rates, jacobian
-
-
 def application(f, jac, x0, U, p, dt, rtol, atol, law, app, hold: str = _hold.DEFAULT) -> np.ndarray:
     """States (m, n) at the m samples of one application (inputs U (n_u, m) between samples
     as ``hold`` says)."""

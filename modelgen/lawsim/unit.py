@@ -33,6 +33,10 @@ _PACKAGE = Path(__file__).resolve().parent.parent
 _PRELUDE = "import numpy\nfrom numpy import *  # noqa: F403\nfrom numpy.linalg import *  # noqa: F403\nI = 1j\n"
 #: the functions of a unit's module, in order
 _FUNCTIONS = ("coefficient", "rates", "jacobian", "both", "b")
+#: the scalar functions (of float lists ``x, u, p``) for the stiff integration, and their namespaces
+_SCALAR = ("rates_scalar", "jacobian_scalar")
+_SCALAR_PRELUDE = {"math": "from math import *  # noqa: F403\nceiling = ceil  # noqa: F405\nE = e  # noqa: F405\n"
+                           "ln = log  # noqa: F405\n", "numpy": _PRELUDE}
 
 
 @dataclass
@@ -44,8 +48,10 @@ class LawUnit:
     ``jacobian(x, u, p)`` take lists of arrays (states, inputs, parameters) that
     broadcast; ``jacobian`` returns an n x n nested list with ``None`` for structural
     zeros. For a linear law ``affine(u, p)`` returns ``(A, b)`` in the same form.
-    ``key``: the content hash the unit is generated under; ``path``: its module in the
-    cache (None when it is held in memory only).
+    ``scalar()``: ``(rates, jacobian)`` as functions of float lists ``(x, u, p) -> list``
+    (the ``math`` module where the law's functions have a counterpart there; the stiff
+    integration's, :mod:`.stiff`). ``key``: the content hash the unit is generated under;
+    ``path``: its module in the cache (None when it is held in memory only).
     """
 
     name: str
@@ -61,8 +67,13 @@ class LawUnit:
     _b: object = None
     _b_structure: tuple = ()
     _both: object = None
+    _rates_scalar: object = None
+    _jacobian_scalar: object = None
     key: str = ""
     path: Path | None = field(default=None, compare=False)
+
+    def scalar(self):
+        return self._rates_scalar, self._jacobian_scalar
 
     def coefficient(self, x, u, p):
         return self._coefficient(*x, *u, *p)
@@ -124,16 +135,45 @@ def _lambdified(law) -> tuple[dict, dict]:
         b = [sp.expand(r.xreplace(zero)) for r in rates]
         b_structure = tuple(not (e == 0) for e in b)
         functions["b"] = fn(inputs + params, [e for e, nz in zip(b, b_structure) if nz])
+    (functions["rates_scalar"], functions["jacobian_scalar"]), scalar_module = _scalar(law)
     facts = dict(name=law.name, states=tuple(map(str, states)), inputs=tuple(map(str, inputs)),
-                 params=tuple(map(str, params)), linear=linear, structure=structure, b_structure=b_structure)
+                 params=tuple(map(str, params)), linear=linear, structure=structure, b_structure=b_structure,
+                 scalar_module=scalar_module)
     return functions, facts
+
+
+def _scalar(law):
+    """``((rates, jacobian), module)``: the law as functions of float lists (``x``, ``u``, ``p``
+    indexed), lambdified with ``math``, or with NumPy where a function has no ``math`` counterpart."""
+    import sympy as sp
+
+    states, inputs, params = list(law.states), list(law.inputs), list(law.params)
+    args = [sp.Symbol("x"), sp.Symbol("u"), sp.Symbol("p")]
+    vec = {s: sp.Indexed(sp.IndexedBase("x"), i) for i, s in enumerate(states)}
+    vec.update({s: sp.Indexed(sp.IndexedBase("u"), i) for i, s in enumerate(inputs)})
+    vec.update({s: sp.Indexed(sp.IndexedBase("p"), i) for i, s in enumerate(params)})
+    rates = [r.xreplace(vec) for r in law.rates]
+    J = sp.Matrix(list(law.rates)).jacobian(states).xreplace(vec) if states else sp.zeros(0, 0)
+    rows = [[J[i, j] for j in range(len(states))] for i in range(len(states))]
+    f = sp.lambdify(args, rates, modules="math", cse=True)
+    jac = sp.lambdify(args, rows, modules="math", cse=True)
+    try:
+        f([1.0] * len(states), [1.0] * len(inputs), [1.0] * len(params))
+    except (NameError, TypeError, AttributeError):   # a function without a math counterpart
+        return (sp.lambdify(args, rates, modules="numpy", cse=True),
+                sp.lambdify(args, rows, modules="numpy", cse=True)), "numpy"
+    except (ArithmeticError, ValueError):              # outside the law's domain at 1: fine
+        pass
+    return (f, jac), "math"
 
 
 def _unit(functions: dict, facts: dict, source: str, key: str, path: Path | None) -> LawUnit:
     return LawUnit(name=facts["name"], source=source, states=facts["states"], inputs=facts["inputs"],
                    params=facts["params"], linear=facts["linear"], _coefficient=functions["coefficient"],
                    _rates=functions["rates"], _jacobian=functions["jacobian"], _structure=facts["structure"],
-                   _b=functions["b"], _b_structure=facts["b_structure"], _both=functions["both"], key=key, path=path)
+                   _b=functions["b"], _b_structure=facts["b_structure"], _both=functions["both"],
+                   _rates_scalar=functions["rates_scalar"], _jacobian_scalar=functions["jacobian_scalar"],
+                   key=key, path=path)
 
 
 def _global_names(code) -> set[str]:
@@ -148,19 +188,15 @@ def module_text(functions: dict, facts: dict, source: str, key: str) -> str | No
     """The unit's module (sealed text): the lambdified functions' own source under the
     unit's names, in the namespace lambdify runs them in. None when a function refers to a
     name that namespace does not bind to the same object (the unit is then held in memory)."""
-    namespace: dict = {}
-    exec(_PRELUDE, namespace)       # noqa: S102 - the fixed prelude above, no user text
-    parts = []
-    for name in _FUNCTIONS:
-        fn = functions[name]
-        if fn is None:
-            parts.append(f"{name} = None\n")
-            continue
-        for ref in _global_names(fn.__code__):
-            if ref in fn.__globals__ and namespace.get(ref, None) is not fn.__globals__[ref]:
-                return None
-        text = inspect.getsource(fn)
-        parts.append(text.replace("def _lambdifygenerated(", f"def {name}(", 1))
+    parts = _sources(functions, _FUNCTIONS, _PRELUDE)
+    scalar_prelude = _SCALAR_PRELUDE[facts["scalar_module"]]
+    scalar = _sources(functions, _SCALAR, scalar_prelude)
+    if parts is None or scalar is None:
+        return None
+    parts.append("# the scalar functions run in the namespace lambdify gave them\n"
+                 f"_SCALAR_NAMESPACE = {{}}\nexec({scalar_prelude!r}, _SCALAR_NAMESPACE)\n"
+                 f"exec({''.join(scalar)!r}, _SCALAR_NAMESPACE)\n"
+                 + "".join(f"{name} = _SCALAR_NAMESPACE[{name!r}]\n" for name in _SCALAR))
     head = "\n".join([
         f"# DO NOT EDIT: the friction law {facts['name']!r} generated by modelgen ({source or 'in memory'}).",
         "# " + staleness.HASH_LINE.format(digest=key),
@@ -168,6 +204,24 @@ def module_text(functions: dict, facts: dict, source: str, key: str) -> str | No
         ""])
     facts_text = "".join(f"{k.upper()} = {v!r}\n" for k, v in facts.items())
     return staleness.seal(head + _PRELUDE + facts_text + "\n\n" + "\n\n".join(parts))
+
+
+def _sources(functions: dict, names, prelude: str) -> list[str] | None:
+    """The source of each function under its unit name, or None when one refers to a name
+    the prelude's namespace does not bind to the same object."""
+    namespace: dict = {}
+    exec(prelude, namespace)       # noqa: S102 - a fixed prelude of this module, no user text
+    parts = []
+    for name in names:
+        fn = functions[name]
+        if fn is None:
+            parts.append(f"{name} = None\n")
+            continue
+        for ref in _global_names(fn.__code__):
+            if ref in fn.__globals__ and namespace.get(ref, None) is not fn.__globals__[ref]:
+                return None
+        parts.append(inspect.getsource(fn).replace("def _lambdifygenerated(", f"def {name}(", 1))
+    return parts
 
 
 def _load(path: Path, key: str):
@@ -183,7 +237,7 @@ def _load(path: Path, key: str):
         spec.loader.exec_module(module)
     except Exception:  # noqa: BLE001 - an unusable cache entry is regenerated
         return None
-    if not all(hasattr(module, attr) for attr in (*_FUNCTIONS, "NAME", "STRUCTURE")):
+    if not all(hasattr(module, attr) for attr in (*_FUNCTIONS, *_SCALAR, "NAME", "STRUCTURE")):
         return None
     sys.modules[name] = module
     return module
@@ -192,7 +246,7 @@ def _load(path: Path, key: str):
 def _from_module(module, source: str, key: str, path: Path) -> LawUnit:
     facts = {k: getattr(module, k.upper()) for k in ("name", "states", "inputs", "params", "linear", "structure",
                                                      "b_structure")}
-    return _unit({name: getattr(module, name) for name in _FUNCTIONS}, facts, source, key, path)
+    return _unit({name: getattr(module, name) for name in (*_FUNCTIONS, *_SCALAR)}, facts, source, key, path)
 
 
 def _key(content: bytes) -> str:
