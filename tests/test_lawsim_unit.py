@@ -1,5 +1,7 @@
 """The friction law as a compiled unit (``lawsim.unit``) and the one integrator (``lawsim.exponential``)."""
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -69,6 +71,12 @@ def test_the_unit_is_a_module_in_the_cache_loaded_without_symbolic_work(tmp_path
     unit_module._UNITS.clear()
     again = law_unit(tmp_path / "ostermeyer.toml")
     assert again.path == unit.path and again.linear and again.states == ("mu", "T_p")
+    # a fresh process loads the module from the cache without importing sympy
+    code = ("import sys; from modelgen.lawsim.unit import law_unit; "
+            f"u = law_unit({str(tmp_path / 'ostermeyer.toml')!r}); "
+            "print(u.path, 'sympy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == [str(unit.path), "False"]
     unit.path.write_text(text.replace("2*delta", "3*delta"))       # a garbled entry is regenerated
     unit_module._UNITS.clear()
     fresh = law_unit(tmp_path / "ostermeyer.toml")
