@@ -66,6 +66,7 @@ class Integrator:
         self.params = params
         self.inputs = inputs
         self.substeps = 1
+        self.max_substeps = MAX_SUBSTEPS
 
     def _p(self, apps, shape_tail=1):
         out = []
@@ -193,8 +194,8 @@ class Integrator:
                                 f"integrating the procedure", source=self.law.source)
             if err <= NONLINEAR_RTOL:
                 break
-            if 2 * self.substeps >= MAX_SUBSTEPS:
-                raise UserError(f"law {self.law.name!r} needs more than {MAX_SUBSTEPS} sub-steps per sample "
+            if 2 * self.substeps >= self.max_substeps:
+                raise UserError(f"law {self.law.name!r} needs more than {self.max_substeps} sub-steps per sample "
                                 f"step for a relative accuracy of {NONLINEAR_RTOL:g} (too stiff or unstable "
                                 f"at this sampling rate)", source=self.law.source)
             self.substeps *= 2
@@ -304,6 +305,9 @@ def _held(J: list, f: list, fixed: dict) -> tuple[list, list]:
 # --------------------------------------------------------------------------- array form
 
 
+#: most Rosenbrock sub-steps per sample step where a fit's simulation falls back to them
+#: (LSODA failed): a fitted law that needs more is marked failed rather than integrated for minutes
+FIT_SUBSTEPS = 64
 #: most (samples x applications) whose step maps are composed at once by :func:`integrate`
 SCAN_ELEMENTS = 1 << 16
 
@@ -360,20 +364,21 @@ def _stiff(unit, q, x, u, dt: float, diverged: str, out: np.ndarray) -> None:
             continue
         except UserError:
             pass
-        try:
-            out[b] = _rosenbrock(unit, q[b], x[b], u[b], dt)
+        try:     # a fit's simulation gives up sooner (NaN: the fit is marked failed)
+            out[b] = _rosenbrock(unit, q[b], x[b], u[b], dt, MAX_SUBSTEPS if diverged == "raise" else FIT_SUBSTEPS)
         except UserError:
             if diverged == "raise":
                 raise
             out[b, :, 0], out[b, :, 1:] = x[b], np.nan
 
 
-def _rosenbrock(unit, q, x, u, dt: float) -> np.ndarray:
+def _rosenbrock(unit, q, x, u, dt: float, max_substeps: int) -> np.ndarray:
     """States (n, T) of one application by :meth:`Integrator.sweep` (exponential Rosenbrock
-    sub-steps by step doubling)."""
+    sub-steps by step doubling, at most ``max_substeps`` per sample step)."""
     n, T = len(unit.states), u.shape[1]
     integ = Integrator(unit, np.array([T]), dt, {name: q[j:j + 1] for j, name in enumerate(unit.params)},
                        lambda apps, k: [u[i][None, np.minimum(k, T - 1)] for i in range(u.shape[0])])
+    integ.max_substeps = max_substeps
     store = [np.empty((1, T)) for _ in range(n)]
     with np.errstate(over="ignore", invalid="ignore"):
         integ.sweep(np.arange(1), [np.array([[v]]) for v in x], store=store, offsets=np.array([0, T]))
