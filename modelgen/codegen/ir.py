@@ -10,9 +10,6 @@ slot       meaning                                array (component-major)
 ``p_j``    model parameter j                      ``p[j*n + i]`` (set i of n)
 ``e_j``    equilibrium value of MAD coordinate j  per-set local ``e[j]``
 ``y_j``    first-order state j                    ``y[j*n + i]``
-``q_j``    friction-law parameter j               ``q[j]`` (one set)
-``s_j``    friction-law state j                   local ``s[j]``
-``u_j``    friction-law input j (F_n, v_r)        local ``u[j]``
 =========  =====================================  ==============================
 
 Printers map slot names to array expressions, so parameters never print as names.
@@ -177,9 +174,4 @@ def build_ir(sym) -> ModelIR:
     rhs = sp.Matrix(sym.rhs)
     add("rhs", _function("rhs", _flat(rhs.xreplace(py)), (ns,), "t"))
     add("jacobian", _function("jacobian", _flat(rhs.jacobian(list(sym.states)).xreplace(py)), (ns, ns), "t"))
-    q = _slots("q", law.params)
-    s = _slots("s", law.states)
-    u = _slots("u", law.inputs)
-    rates = sp.Matrix(law.rates) if len(law.states) else sp.zeros(0, 1)
-    add("law_rates", _function("law_rates", _flat(rates.xreplace({**q, **s, **u})), (len(law.states),), "t"))
     return ir
