@@ -17,7 +17,7 @@ rank  layer                       modules
                                   shipped files (``models``, ``profiles``)
 1     symbolic / codegen          models and their evaluators: ``symbolic``, ``codegen``,
                                   ``lawsim``, ``parameters``, ``evaluator``, ``reference``,
-                                  ``model``, ``workspace``, ``registry``, ``modeldocs``,
+                                  ``model``, ``workspace``, ``modeldocs``,
                                   and the matrix model of ``fe`` (spec, matrices, system,
                                   CEA, sparse and reduced evaluators)
 2     data                        ``data``
@@ -54,7 +54,7 @@ LAYERS: dict[str, int] = {
     "modelgen.identify": 3,
     "modelgen.data": 2,
     "modelgen.symbolic": 1, "modelgen.codegen": 1, "modelgen.lawsim": 1, "modelgen.parameters": 1,
-    "modelgen.evaluator": 1, "modelgen.reference": 1, "modelgen.model": 1, "modelgen.registry": 1,
+    "modelgen.evaluator": 1, "modelgen.reference": 1, "modelgen.model": 1,
     "modelgen.workspace": 1,
     "modelgen.modeldocs": 1, "modelgen.fe": 1,
     "modelgen.runtime": 0, "modelgen.errors": 0, "modelgen.paths": 0, "modelgen.staleness": 0,

@@ -18,7 +18,7 @@ Counted, per call (each function is entered once per set of followed parameters)
 * a **climb**: the call goes from a module of a lower layer to a module of a higher one
   (layers of ``benchmarks/import_graph.py``); a return is not a climb;
 * a **lookup**: the call goes to the module that turns a name back into a model or an
-  evaluator (``modelgen.registry``, ``modelgen.workspace``).
+  evaluator (``modelgen.workspace``).
 
 Run ``python benchmarks/options_walk.py`` (``--root OTHER/modelgen`` reads another
 checkout, ``--quiet`` prints the counts only); ``tests/test_import_graph.py`` holds the
@@ -275,7 +275,7 @@ class Walk:
 
 
 #: where a name is turned back into a loaded model or evaluator
-LOOKUPS = ("modelgen.registry:", "modelgen.workspace:")
+LOOKUPS = ("modelgen.workspace:",)
 
 
 def counts(calls: list[Call]) -> dict:

@@ -172,17 +172,6 @@ class Workspace:
             entry = self._adopted[id(name_or_model)] = _Entry(name_or_model, stamp, content_hash(stamp))
         return entry
 
-    def model_with_law(self, law_name: str):
-        """A shipped model whose friction law is named ``law_name`` and has states, or None."""
-        from . import paths
-        from .model import shipped_models
-
-        for name in shipped_models():
-            candidate = self.model(paths.models_dir() / f"{name}.toml")   # by path: never ambiguous
-            if candidate.spec.law.name == law_name and candidate.spec.law.states:
-                return candidate
-        return None
-
 
 #: the workspaces made in this process, by description (the newest of each; weakly held)
 _LIVE: weakref.WeakValueDictionary = weakref.WeakValueDictionary()

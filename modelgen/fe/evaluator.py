@@ -103,7 +103,7 @@ class SparseEvaluator(MatrixEvaluator):
         """:meth:`solve` for parameter columns ``P`` (n_params, N) already broadcast;
         ``accuracy=False``: no condition numbers (``tolerances`` NaN; the reduction's snapshots
         use the vectors only)."""
-        if executor is not None and getattr(executor, "kind", None) != "in-process" and P.shape[1] > 1:
+        if executor is not None and getattr(executor, "spreads", True) and P.shape[1] > 1:
             tasks = [(self.model.loader, str(self.model.path), P[:, i:i + 1], region, self.options, vectors,
                       accuracy) for i in range(P.shape[1])]
             return [result for chunk in executor.map(solve_chunk, tasks) for result in chunk]

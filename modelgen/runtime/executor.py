@@ -45,6 +45,8 @@ class Executor:
 
     kind = "in-process"
     workers = 1
+    #: whether tasks run in other processes (True for the process pool and Dask)
+    spreads = False
 
     def map(self, fn: Callable[[Any], Any], items: Iterable, progress: Callable[[int], None] | None = None,
             on_error: Callable[[Any, BaseException], Any] | None = None) -> list:
@@ -91,6 +93,7 @@ class ProcessExecutor(Executor):
     """Local worker processes (``spawn`` start method: safe with threads in the parent)."""
 
     kind = "processes"
+    spreads = True
 
     def __init__(self, workers: int):
         self.workers = int(workers)
@@ -139,6 +142,7 @@ class DaskExecutor(Executor):
     """Tasks on an existing ``dask.distributed`` scheduler (``tcp://host:port``)."""
 
     kind = "dask"
+    spreads = True
 
     def __init__(self, address: str, timeout: float = 10.0):
         from dask.distributed import Client

@@ -112,7 +112,7 @@ def warm_worker() -> bool:
     compiled evaluators are not touched: on a cold cache this process builds them)."""
     import scipy.fft  # noqa: F401  (correlation times of the residuals)
 
-    from ..codegen import simulate  # noqa: F401  (the compiled law simulator)
+    from ..lawsim import exponential  # noqa: F401  (the one integrator of friction laws)
     from ..symbolic import derive  # noqa: F401  (the prepared laws' classes)
     from ..identify import fit  # noqa: F401  (the fit driver the tasks call)
 
