@@ -62,6 +62,35 @@ def test_prior_gives_no_long_memory_its_stated_mass():
     assert grid[:, 2].max() == pytest.approx(longrun.MAX_MEMORY * 461)
 
 
+def test_degrees_of_freedom_of_a_chi_square_variance():
+    """Variances spread as ``s^2 chi2_nu / nu`` (equal weights): ``2 / Var(log V)`` is
+    ``2 / psi'(nu / 2)`` (trigamma; the variance of log chi2_nu), which tends to nu; a weighted
+    two-point posterior gives ``2 / (w (1 - w) log(V2 / V1)^2)``; one variance: the normal limit."""
+    from scipy import special
+
+    rng = np.random.default_rng(4)
+    for nu in (3.0, 20.0):
+        v = 0.003 * rng.chisquare(nu, 400_000) / nu
+        got = longrun.variance_dof(v, np.full(v.size, 1.0 / v.size))
+        assert got == pytest.approx(2.0 / special.polygamma(1, nu / 2.0), rel=0.01)
+    two = longrun.variance_dof(np.array([1e-4, 4e-4]), np.array([0.3, 0.7]))
+    assert two == pytest.approx(2.0 / (0.3 * 0.7 * math.log(4.0) ** 2))
+    assert longrun.variance_dof(np.array([1e-4, 1e-4]), np.array([0.5, 0.5])) == math.inf
+    assert longrun.variance_dof(np.array([1e-4, 1e-2]), np.array([0.5, 0.5])) >= longrun.MIN_DOF
+
+
+def test_interval_is_a_t_interval_with_the_posteriors_degrees_of_freedom():
+    """The interval is P +- t_dof s.e.: wider than the normal one by the t quantile of the
+    degrees of freedom the posterior of the variance leaves (finite where the memory is long)."""
+    x = _ar1_plus_noise(np.random.default_rng(2), 461, 20.0, 0.8) - 0.2
+    r = longrun.long_run(x)
+    assert 1.0 <= r.dof < 100.0 and 0.0 < r.lo < r.hi < 1.0
+    half = stats.t.ppf(0.975, r.dof) * r.std
+    assert (r.hi - r.lo) / 2.0 == pytest.approx(half, rel=1e-12)
+    assert r.hi - r.lo > 2.0 * 1.96 * r.std
+    assert r.as_dict()["dof"] == r.dof
+
+
 def test_thermal_history_follows_the_pauses():
     """Two identical applications, the second after a short pause and the third after a long one:
     the carried heat of the second is larger, and the columns are the design's last four."""

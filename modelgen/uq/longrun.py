@@ -35,19 +35,24 @@ up to its block length; here the dependence is *modelled*:
    the ratio a Monte Carlo of the most likely model shows (own thresholds / one common
    threshold). The reported variance is the posterior ``SUMMARY_QUANTILE`` quantile of
    ``Var(P)`` (above the median: the memory the record can barely see sits in the upper
-   tail, and the most likely model understates it); the interval is ``P +- z s.e.``,
-   clipped to [0, 1].
-5. **Not determined.** When the posterior of the standard error spans more than a factor
+   tail, and the most likely model understates it).
+5. **t interval.** The standard error rests on the few effective memories the record holds,
+   so it is itself uncertain: the interval is ``P +- t_nu s.e.``, clipped to [0, 1], with
+   ``nu = 2 / Var(log Var(P))`` over the posterior (:func:`variance_dof`; a variance
+   estimated with ``nu`` degrees of freedom has ``Var(log s^2) ~= 2 / nu``): about 3 where
+   the memory is long (t quantile 3.0-3.3), 11 or more where the applications are nearly
+   independent (2.0-2.2).
+6. **Not determined.** When the posterior of the standard error spans more than a factor
    ``MAX_SE_BAND`` between its 10 % and 90 % quantiles, the sequence does not determine its
    own memory: ``determined`` is False, the reported variance is the posterior's
    ``UPPER_QUANTILE`` quantile (not a narrow interval the data cannot back) and the summary
    says so.
 
 The tuned constants (``NO_LONG_MEMORY``, ``SUMMARY_QUANTILE``, ``MAX_SE_BAND``) were chosen
-on seeds 0-19 of ``benchmarks/bench_sampling.py`` and are reported on seeds 100-119.
-Posterior-based t intervals (degrees of freedom from the posterior spread of ``log Var(P)``,
-t quantiles 2.2-3.4; Satterthwaite's from that of ``Var(P)``, wider still) covered 100 % of
-the default, regime and independent seeds there and were not adopted.
+on seeds 0-19 of ``benchmarks/bench_sampling.py`` and are reported on seeds 100-119 and
+1000-1099; the t interval has no constant of its own. Judged against the generators'
+expected P(stable) (the mean of seeds 1000-1099), the 80 headline intervals of seeds 0-19
+held it 77 times with the t interval and 72 times with the normal one.
 Seeded (the Monte Carlo of the threshold correction): identical numbers for one seed.
 """
 
@@ -92,7 +97,8 @@ class LongRun:
 
     ``estimate``: P(stable) of the usable applications; ``std``: its standard error (the
     posterior ``SUMMARY_QUANTILE`` quantile of the variance, ``UPPER_QUANTILE`` when not
-    determined); ``lo``/``hi``: ``estimate +- z std`` clipped to [0, 1]; ``n``: usable
+    determined); ``lo``/``hi``: ``estimate +- t_dof std`` clipped to [0, 1]; ``dof``: the
+    degrees of freedom of that standard error (:func:`variance_dof`); ``n``: usable
     applications; ``n_eff``: effective independent applications ``P(1-P)/std^2``;
     ``memory``: posterior median memory (applications) of the long component, weighted by
     its share (0 when the posterior puts no weight on one); ``components``: the most likely
@@ -116,6 +122,7 @@ class LongRun:
     available: bool = True
     reason: str = ""
     determined: bool = False
+    dof: float = float("inf")
 
     @property
     def se_spread(self) -> float:
@@ -129,7 +136,8 @@ class LongRun:
         d["se_spread"] = self.se_spread
         d["method"] = ("short + long AR(1) + scatter of the normal scores of the design residuals of the stability "
                        "margins (restricted likelihood, posterior over the memory); finite-n Gaussian-copula "
-                       "variance of the mean indicator, posterior quantile; normal interval")
+                       "variance of the mean indicator, posterior quantile; t interval with the degrees of freedom of "
+                       "the posterior of the variance")
         return d
 
 
@@ -490,6 +498,26 @@ def _weighted_quantile(values: np.ndarray, weights: np.ndarray, q: float) -> flo
     return float(values[order][min(int(np.searchsorted(cw, q * cw[-1])), values.size - 1)])
 
 
+#: degrees of freedom of the t interval at least this (t quantile 12.7 at 95 %)
+MIN_DOF = 1.0
+
+
+def variance_dof(variance: np.ndarray, weight: np.ndarray) -> float:
+    """Effective degrees of freedom of the variance of P the record determines: ``2 / Var(log V)``
+    over the posterior (a variance estimated with ``nu`` degrees of freedom, ``nu s^2 / sigma^2 ~
+    chi2_nu``, has ``Var(log s^2) ~= 2 / nu``), at least ``MIN_DOF``; infinite (the normal interval)
+    when the posterior fixes the variance. The interval is ``P +- t_nu s.e.``: a standard error
+    that rests on a few effective memories of the record is itself uncertain, and the normal
+    quantile would treat it as known."""
+    keep = (weight > 0) & (variance > 0)
+    if not keep.any():
+        return float("inf")
+    w = weight[keep] / weight[keep].sum()
+    lv = np.log(variance[keep])
+    spread = float(np.dot(w, (lv - np.dot(w, lv)) ** 2))
+    return max(2.0 / spread, MIN_DOF) if spread > 0 else float("inf")
+
+
 #: models per batch of the finite-n variance (bounds its (batch, n) temporaries)
 VARIANCE_BATCH = 256
 
@@ -562,7 +590,8 @@ def long_run(margins, *, level: float = 0.95, seed: int = 0, design: np.ndarray 
     determined = bool(band[0] > 0 and band[1] / band[0] <= MAX_SE_BAND)
     var = _weighted_quantile(V, w, SUMMARY_QUANTILE if determined else UPPER_QUANTILE)
     std = math.sqrt(var) if 0.0 < p < 1.0 else 0.0
-    half = float(special.ndtri(0.5 + level / 2.0)) * math.sqrt(var)
+    dof = variance_dof(V, w)
+    half = float(stats.t.ppf(0.5 + level / 2.0, dof)) * math.sqrt(var)
     lo, hi = max(0.0, p - half), min(1.0, p + half)
     n_eff = float(q * (1.0 - q) / var) if var > 0 else float(n)
     share = w * sl
@@ -570,4 +599,5 @@ def long_run(margins, *, level: float = 0.95, seed: int = 0, design: np.ndarray 
     comps = {"short": [float(ts[best]) if ss[best] > 0 else 0.0, float(ss[best])],
              "long": [float(tl[best]) if sl[best] > 0 else 0.0, float(sl[best])],
              "scatter": float(max(0.0, 1.0 - ss[best] - sl[best]))}
-    return LongRun(p, std, lo, hi, level, n, n_eff, float(memory), comps, band, factor, determined=determined)
+    return LongRun(p, std, lo, hi, level, n, n_eff, float(memory), comps, band, factor, determined=determined,
+                   dof=dof)

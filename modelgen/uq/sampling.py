@@ -6,7 +6,8 @@ dependent sequence of applications:
 * the block bootstrap (:mod:`.bootstrap`): no model of the dependence, but it sees the
   dependence only up to its block length;
 * the long-run variance of a fitted model of the sequence (:mod:`.longrun`): it
-  extrapolates the memory beyond what blocks can hold, at the price of a model.
+  extrapolates the memory beyond what blocks can hold, at the price of a model; its
+  interval is a t interval with the degrees of freedom its posterior leaves the variance.
 
 The headline interval is the **wider** of the two. When the sequence does not determine its
 own memory (the posterior of the model's standard error spans more than a factor
