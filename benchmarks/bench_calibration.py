@@ -33,7 +33,7 @@ Usage (from the repository root)::
 
     python benchmarks/bench_calibration.py [--seeds 100-115] [--workers 2] [--json out.json]
         [--fixed-blocks 1,10,40] [--model-error off]
-    python benchmarks/bench_calibration.py --sampling-store /tmp/sampling --seeds 100-119
+    python benchmarks/bench_calibration.py --sampling-store /tmp/sampling --seeds 100-119 --truth-seeds 1000-1099
 """
 
 from __future__ import annotations
@@ -171,7 +171,7 @@ def _sampling_table(parser: argparse.ArgumentParser, args) -> int:
 
     if not args.sampling_store.is_dir():
         parser.error(f"--sampling-store {args.sampling_store}: no such folder")
-    table = bench_sampling.analyse(args.sampling_store, list(bench_sampling.GENERATORS), args.seeds)
+    table = bench_sampling.analyse(args.sampling_store, list(bench_sampling.GENERATORS), args.seeds, args.truth_seeds)
     bench_sampling.print_table(table, args.seeds)
     if args.json:
         args.json.write_text(json.dumps(table, indent=1))
@@ -224,6 +224,8 @@ def main() -> int:
     parser.add_argument("--json", type=Path, default=None, help="also write the numbers to this file")
     parser.add_argument("--sampling-store", type=Path, default=None, metavar="DIR",
                         help="print the calibration table of bench_sampling.py for the runs stored in DIR")
+    parser.add_argument("--truth-seeds", type=parse_seeds, default=None, metavar="SEEDS",
+                        help="with --sampling-store: the stored seeds whose mean P is the truth (default: all)")
     args = parser.parse_args()
     if args.sampling_store is not None:
         return _sampling_table(parser, args)

@@ -14,25 +14,33 @@ For every generator and seed the whole study runs once (``--run``; the arrays ea
 estimator needs are saved to ``--store``); ``--analyse`` then compares, per generator and
 model, the spread of the nominal P(stable) over the seeds with the mean standard error each
 method reports (block bootstrap, sequence model, the headline = the wider) and the coverage
-of their 95 % intervals of the mean P(stable) over all stored seeds of that generator.
+of their 95 % intervals of the generator's expected P(stable).
 Calibrated: ratio spread / mean s.e. in [0.8, 1.25] and coverage 90-98 %. The standard error
 of the spread over K seeds is ``sd / sqrt(2 (K - 1))``: 20 seeds pin the ratio to about
-+-16 %. Thresholds are chosen on seeds 0-19 and reported on seeds 100-119.
++-16 %, and the coverage of 20 intervals moves in steps of 5 % (a calibrated 95 % interval
+covers all 20 with probability 0.36, 18 or 19 with 0.57). Thresholds are chosen on seeds
+0-19 and reported on seeds 100-119 and, to resolve the coverage to about +-2 %, on seeds
+1000-1099.
 
-``--analyse`` re-estimates the sequence model of every stored run with the current code (the
-bootstrap rows are the stored ones), so a change of the model needs no new runs; the truth of
-each generator is the mean P over all its stored seeds. ``--fast`` stores the Coulomb model
-only (its margins at the mean measured COF of each application, from the procedure in memory:
-without the study's smoothing of the measured COF: on seeds 100-119 of the default generator
-the same P(stable) as the study's Coulomb model in 17 of 20, at most one application apart,
-in about a twentieth of the time). Runs stored before the design covariates held the schedule's thermal history
-(design version 1) are brought up to date with ``--redesign``.
+The truth is the generator's expected P(stable): the mean P over ``--truth-seeds`` (default:
+every stored seed), each seed judged against the mean of the others, so that no interval is
+judged against a truth that holds its own record; ``true`` is the spread over the truth seeds
+against the mean s.e. (the spread of 20 seeds is itself uncertain). ``--analyse``
+re-estimates the sequence model and the headline of every stored run with the current code
+(the bootstrap rows are the stored ones), so a change of the model needs no new runs.
+``--fast`` stores the Coulomb model only (its margins at the mean measured COF of each
+application, from the procedure in memory, without the study's smoothing of the measured
+COF: on seeds 100-119 of the default generator the same P(stable) as the study's Coulomb
+model in 17 of 20, at most one application apart, in about a twentieth of the time) and its
+block bootstrap. Runs stored before the design covariates held the schedule's thermal
+history (design version 1) are brought up to date with ``--redesign``.
 
 Usage (from the repository root)::
 
-    python benchmarks/bench_sampling.py --run --fast --seeds 0-19,100-119 --store /tmp/sampling
+    python benchmarks/bench_sampling.py --run --fast --seeds 0-19,100-119,1000-1099 --store /tmp/sampling
     python benchmarks/bench_sampling.py --run --generators default --seeds 100-119 --store /tmp/sampling-study
-    python benchmarks/bench_sampling.py --analyse --store /tmp/sampling --seeds 100-119 [--json table.json]
+    python benchmarks/bench_sampling.py --analyse --store /tmp/sampling --seeds 100-119 --truth-seeds 1000-1099
+        [--json table.json]
 """
 
 from __future__ import annotations
@@ -170,10 +178,12 @@ def redesign(store: Path, generator: str, seed: int, thermal: dict) -> None:
 def run_fast(generator: str, seed: int, store: Path) -> dict:
     """The constant-coefficient model without the file round trip: each application's margin is
     the Coulomb model's max Re at the application's mean measured COF (what the study's
-    constant law identifies, without the TV smoothing), from the procedure generated in memory."""
+    constant law identifies, without the TV smoothing), from the procedure generated in memory.
+    Stores the margins, the design and the block bootstrap; the sequence model and the headline
+    are computed by ``--analyse`` with the current code."""
     import modelgen
     from modelgen.data.synth import generate
-    from modelgen.uq import bootstrap, sampling
+    from modelgen.uq import bootstrap
 
     t0 = time.perf_counter()
     proc = generate(seed=seed, procedure=procedure(generator))
@@ -182,19 +192,30 @@ def run_fast(generator: str, seed: int, store: Path) -> dict:
     design = _design(proc)
     boot = bootstrap.bootstrap_p_stable({"nominal": margins}, n_boot=1000, seed=0)
     meta = boot.pop("_meta")
-    s = sampling.interval(margins, boot["nominal"], meta, 0.95, 0, design)
     np.savez(store / f"{generator}-{seed}.npz", hoffmann_coulomb__nominal=margins, design=design,
              design_version=np.array(DESIGN_VERSION))
-    row = {"p": boot["nominal"]["estimate"], "bootstrap": s["bootstrap"] | {"lo": boot["nominal"]["lo"],
-                                                                           "hi": boot["nominal"]["hi"]},
-           "model": s["model"], "headline": {k: s[k] for k in ("lo", "hi", "std", "from")}}
+    nominal = boot["nominal"]
+    row = {"p": nominal["estimate"], "bootstrap": {"lo": nominal["lo"], "hi": nominal["hi"], "std": nominal["std"],
+                                                   "method": meta["method"], "block_length": meta["block_length"]}}
     (store / f"{generator}-{seed}.json").write_text(json.dumps({"generator": generator, "seed": seed,
                                                                 "models": {"hoffmann_coulomb": row}}, default=float))
     return {"seconds": time.perf_counter() - t0, "hoffmann_coulomb": row["p"]}
 
 
-def analyse(store: Path, generators: list[str], seeds: list[int]) -> dict:
-    """The calibration table from the stored runs (truth: mean P over every stored seed)."""
+def _truth(runs: dict, name: str, truth_seeds: list[int] | None) -> tuple[dict, float, int]:
+    """Per evaluated seed the truth (the mean P of the truth seeds other than itself: the generator's
+    expected P, not fitted to the seed it judges), the spread (sd) of P over the truth seeds and
+    their number. ``truth_seeds`` None: every stored seed."""
+    pool = {s: r["models"][name]["p"] for s, r in runs.items() if truth_seeds is None or s in truth_seeds}
+    values = np.array(list(pool.values()))
+    total, k = float(values.sum()), values.size
+    truth = {s: (total - pool[s]) / (k - 1) if s in pool else total / k for s in runs}
+    return truth, float(values.std(ddof=1)) if k > 1 else float("nan"), k
+
+
+def analyse(store: Path, generators: list[str], seeds: list[int], truth_seeds: list[int] | None = None) -> dict:
+    """The calibration table from the stored runs. Truth: the mean P over ``truth_seeds`` (default:
+    every stored seed) without the seed being judged; ``true_spread``: the sd of P over them."""
     out = {}
     for gen in generators:
         runs = {}
@@ -203,20 +224,25 @@ def analyse(store: Path, generators: list[str], seeds: list[int]) -> dict:
         if not runs:
             continue
         for name in next(iter(runs.values()))["models"]:
-            truth = float(np.mean([r["models"][name]["p"] for r in runs.values()]))
-            rows = [_reestimate(store, gen, s, name, runs[s]["models"][name]) for s in seeds if s in runs]
+            truth, true_spread, k_truth = _truth(runs, name, truth_seeds)
+            used = [s for s in seeds if s in runs]
+            rows = [_reestimate(store, gen, s, name, runs[s]["models"][name]) for s in used]
             if len(rows) < 2:
                 continue
             p = np.array([r["p"] for r in rows])
+            t = np.array([truth[s] for s in used])
             sd = float(p.std(ddof=1))
-            entry = {"k": len(rows), "truth": truth, "p_mean": float(p.mean()), "spread": sd,
-                     "spread_se": sd / math.sqrt(2 * (len(rows) - 1)), "methods": {}}
+            entry = {"k": len(rows), "truth": float(t.mean()), "k_truth": k_truth, "true_spread": true_spread,
+                     "p_mean": float(p.mean()), "spread": sd, "spread_se": sd / math.sqrt(2 * (len(rows) - 1)),
+                     "methods": {}}
             for method in ("bootstrap", "model", "headline"):
                 se = np.array([r[method]["std"] for r in rows], dtype=float)
                 lo = np.array([r[method]["lo"] for r in rows], dtype=float)
                 hi = np.array([r[method]["hi"] for r in rows], dtype=float)
+                covered = (lo <= t) & (t <= hi)
                 entry["methods"][method] = {"mean_se": float(np.nanmean(se)), "ratio": sd / float(np.nanmean(se)),
-                                            "cover": float(np.mean((lo <= truth) & (truth <= hi)))}
+                                            "ratio_true": true_spread / float(np.nanmean(se)),
+                                            "cover": float(np.mean(covered)), "covered": int(covered.sum())}
             entry["not_determined"] = int(sum(not r["model"].get("determined", True) for r in rows))
             out[f"{gen} / {name}"] = entry
     return out
@@ -224,14 +250,17 @@ def analyse(store: Path, generators: list[str], seeds: list[int]) -> dict:
 
 def print_table(table: dict, seeds: list[int]) -> None:
     print(f"calibration of the sampling interval of P(stable), seeds {seeds[0]}..{seeds[-1]}: ratio = spread of "
-          f"P over the seeds / mean reported s.e. (accepted {ACCEPT_RATIO[0]}..{ACCEPT_RATIO[1]}), cover = share "
-          f"of 95 % intervals holding the mean P (accepted {ACCEPT_COVER[0]:.2f}..{ACCEPT_COVER[1]:.2f})")
-    print(f"{'generator / model':<38}{'k':>3}{'P mean':>8}{'spread':>8}  "
-          + "".join(f"{m + ' se/ratio/cover':>28}" for m in ("bootstrap", "model", "headline")) + "  not determined")
+          f"P over the seeds / mean reported s.e. (accepted {ACCEPT_RATIO[0]}..{ACCEPT_RATIO[1]}), true = spread over "
+          f"the truth seeds / mean s.e., cover = share of 95 % intervals holding the truth (the mean P of the truth "
+          f"seeds, accepted {ACCEPT_COVER[0]:.2f}..{ACCEPT_COVER[1]:.2f})")
+    print(f"{'generator / model':<32}{'k':>4}{'P mean':>8}{'spread':>8}{'truth':>7}{'(sd, seeds)':>13}  "
+          + "".join(f"{m + ' se/ratio/true/cover':>36}" for m in ("bootstrap", "model", "headline"))
+          + "  not determined")
     for key, e in table.items():
-        cells = "".join(f"{100 * m['mean_se']:>10.2f}{m['ratio']:>8.2f}{m['cover']:>8.2f}  "
-                        for m in e["methods"].values())
-        print(f"{key:<38}{e['k']:>3}{e['p_mean']:>8.3f}{100 * e['spread']:>8.2f}  {cells}{e['not_determined']:>6}")
+        cells = "".join(f"{100 * m['mean_se']:>10.2f}{m['ratio']:>7.2f}{m['ratio_true']:>7.2f}{m['cover']:>7.2f}"
+                        f"{m['covered']:>3d}/{e['k']:<3d}" for m in e["methods"].values())
+        print(f"{key:<32}{e['k']:>4}{e['p_mean']:>8.3f}{100 * e['spread']:>8.2f}{e['truth']:>7.3f}"
+              f"{100 * e['true_spread']:>7.2f}{e['k_truth']:>5d}  {cells}{e['not_determined']:>6}")
     heads = [e["methods"]["headline"] for e in table.values()]
     ok = all(ACCEPT_RATIO[0] <= m["ratio"] <= ACCEPT_RATIO[1] for m in heads)
     cover = all(ACCEPT_COVER[0] <= m["cover"] <= ACCEPT_COVER[1] for m in heads)
@@ -270,6 +299,8 @@ def main() -> int:
     parser.add_argument("--json", type=Path, help="also write the table to this file")
     parser.add_argument("--generators", default=",".join(GENERATORS))
     parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("100-119"))
+    parser.add_argument("--truth-seeds", type=parse_seeds, default=None, help="stored seeds whose mean P is the "
+                        "truth (each seed judged against the others' mean; default: every stored seed)")
     parser.add_argument("--models", default="hoffmann_coulomb,hoffmann_ostermeyer")
     parser.add_argument("--store", type=Path, required=True, help="folder of the stored runs")
     parser.add_argument("--fast", action="store_true", help="the constant-coefficient model from the procedure in "
@@ -285,7 +316,7 @@ def main() -> int:
     if args.redesign:
         _redesign_stored(args.store, generators, args.seeds)
     if args.analyse:
-        table = analyse(args.store, generators, args.seeds)
+        table = analyse(args.store, generators, args.seeds, args.truth_seeds)
         print_table(table, args.seeds)
         if args.json:
             args.json.write_text(json.dumps(table, indent=1))
