@@ -135,9 +135,9 @@ def test_standard_error_is_calibrated_on_sequences_with_known_memory(monkeypatch
         covered.append(r.lo <= stats.norm.cdf(cut) <= r.hi)
     ratio = np.std(ps, ddof=1) / np.mean(ses)
     assert 0.55 <= ratio <= 1.4, ratio
-    # a memory of 100 in 461 leaves the interval short of its level (about 78 % on these 40
-    # sequences, 80-90 % on the drift generator): stated in docs/study.md, guarded here
-    assert np.mean(covered) >= (0.75 if tau == 100.0 else 0.85)
+    # a memory of 100 in 461: the t interval holds 37 of these 40 (the normal quantile on the same
+    # standard errors 32), 91 % of the drift generator's seeds 1000-1099 (docs/study.md)
+    assert np.mean(covered) >= 0.85
     iid = math.sqrt(0.6 * 0.4 / n)
     if tau is not None:
         assert np.mean(ses) > 1.8 * iid                  # the memory is seen
