@@ -176,6 +176,7 @@ def test_headline_is_the_wider_interval_and_says_why():
     boot, s = _interval(_ar1_plus_noise(np.random.default_rng(2), 461, 20.0, 0.8) - 0.2)
     assert s["model"]["determined"] and s["determined"]
     assert s["from"] == "sequence model" and "memory" in s["why"] and "NOT DETERMINED" not in s["why"]
+    assert f"t quantile with {s['model']['dof']:.2g} degrees of freedom" in s["why"]
     assert (s["lo"], s["hi"]) == (s["model"]["lo"], s["model"]["hi"])
     assert s["hi"] - s["lo"] > boot["hi"] - boot["lo"]
     curve = s["se_by_block_length"]

@@ -66,8 +66,10 @@ def interval(margins, boot: dict, meta: dict, level: float, seed: int = 0, desig
     if not model.available:
         why = f"block bootstrap only: no sequence model ({model.reason})"
     else:
+        quantile = (f"t quantile with {model.dof:.2g} degrees of freedom" if np.isfinite(model.dof)
+                    else "normal quantile")
         memory = (f"memory {model.memory:.3g} applications, about {model.n_eff:.0f} effective independent "
-                  f"applications out of {model.n}")
+                  f"applications out of {model.n}, {quantile}")
         if use_model:
             why = (f"the sequence model is wider than the block bootstrap (blocks of {meta['block_length']:g}): "
                    f"{memory}")
