@@ -62,6 +62,35 @@ def test_prior_gives_no_long_memory_its_stated_mass():
     assert grid[:, 2].max() == pytest.approx(longrun.MAX_MEMORY * 461)
 
 
+def test_degrees_of_freedom_of_a_chi_square_variance():
+    """Variances spread as ``s^2 chi2_nu / nu`` (equal weights): ``2 / Var(log V)`` is
+    ``2 / psi'(nu / 2)`` (trigamma; the variance of log chi2_nu), which tends to nu; a weighted
+    two-point posterior gives ``2 / (w (1 - w) log(V2 / V1)^2)``; one variance: the normal limit."""
+    from scipy import special
+
+    rng = np.random.default_rng(4)
+    for nu in (3.0, 20.0):
+        v = 0.003 * rng.chisquare(nu, 400_000) / nu
+        got = longrun.variance_dof(v, np.full(v.size, 1.0 / v.size))
+        assert got == pytest.approx(2.0 / special.polygamma(1, nu / 2.0), rel=0.01)
+    two = longrun.variance_dof(np.array([1e-4, 4e-4]), np.array([0.3, 0.7]))
+    assert two == pytest.approx(2.0 / (0.3 * 0.7 * math.log(4.0) ** 2))
+    assert longrun.variance_dof(np.array([1e-4, 1e-4]), np.array([0.5, 0.5])) == math.inf
+    assert longrun.variance_dof(np.array([1e-4, 1e-2]), np.array([0.5, 0.5])) >= longrun.MIN_DOF
+
+
+def test_interval_is_a_t_interval_with_the_posteriors_degrees_of_freedom():
+    """The interval is P +- t_dof s.e.: wider than the normal one by the t quantile of the
+    degrees of freedom the posterior of the variance leaves (finite where the memory is long)."""
+    x = _ar1_plus_noise(np.random.default_rng(2), 461, 20.0, 0.8) - 0.2
+    r = longrun.long_run(x)
+    assert 1.0 <= r.dof < 100.0 and 0.0 < r.lo < r.hi < 1.0
+    half = stats.t.ppf(0.975, r.dof) * r.std
+    assert (r.hi - r.lo) / 2.0 == pytest.approx(half, rel=1e-12)
+    assert r.hi - r.lo > 2.0 * 1.96 * r.std
+    assert r.as_dict()["dof"] == r.dof
+
+
 def test_thermal_history_follows_the_pauses():
     """Two identical applications, the second after a short pause and the third after a long one:
     the carried heat of the second is larger, and the columns are the design's last four."""
@@ -106,9 +135,9 @@ def test_standard_error_is_calibrated_on_sequences_with_known_memory(monkeypatch
         covered.append(r.lo <= stats.norm.cdf(cut) <= r.hi)
     ratio = np.std(ps, ddof=1) / np.mean(ses)
     assert 0.55 <= ratio <= 1.4, ratio
-    # a memory of 100 in 461 leaves the interval short of its level (about 78 % on these 40
-    # sequences, 80-90 % on the drift generator): stated in docs/study.md, guarded here
-    assert np.mean(covered) >= (0.75 if tau == 100.0 else 0.85)
+    # a memory of 100 in 461: the t interval holds 37 of these 40 (the normal quantile on the same
+    # standard errors 32), 91 % of the drift generator's seeds 1000-1099 (docs/study.md)
+    assert np.mean(covered) >= 0.85
     iid = math.sqrt(0.6 * 0.4 / n)
     if tau is not None:
         assert np.mean(ses) > 1.8 * iid                  # the memory is seen
@@ -147,6 +176,7 @@ def test_headline_is_the_wider_interval_and_says_why():
     boot, s = _interval(_ar1_plus_noise(np.random.default_rng(2), 461, 20.0, 0.8) - 0.2)
     assert s["model"]["determined"] and s["determined"]
     assert s["from"] == "sequence model" and "memory" in s["why"] and "NOT DETERMINED" not in s["why"]
+    assert f"t quantile with {s['model']['dof']:.2g} degrees of freedom" in s["why"]
     assert (s["lo"], s["hi"]) == (s["model"]["lo"], s["model"]["hi"])
     assert s["hi"] - s["lo"] > boot["hi"] - boot["lo"]
     curve = s["se_by_block_length"]

@@ -6,7 +6,8 @@ dependent sequence of applications:
 * the block bootstrap (:mod:`.bootstrap`): no model of the dependence, but it sees the
   dependence only up to its block length;
 * the long-run variance of a fitted model of the sequence (:mod:`.longrun`): it
-  extrapolates the memory beyond what blocks can hold, at the price of a model.
+  extrapolates the memory beyond what blocks can hold, at the price of a model; its
+  interval is a t interval with the degrees of freedom its posterior leaves the variance.
 
 The headline interval is the **wider** of the two. When the sequence does not determine its
 own memory (the posterior of the model's standard error spans more than a factor
@@ -65,8 +66,10 @@ def interval(margins, boot: dict, meta: dict, level: float, seed: int = 0, desig
     if not model.available:
         why = f"block bootstrap only: no sequence model ({model.reason})"
     else:
+        quantile = (f"t quantile with {model.dof:.2g} degrees of freedom" if np.isfinite(model.dof)
+                    else "normal quantile")
         memory = (f"memory {model.memory:.3g} applications, about {model.n_eff:.0f} effective independent "
-                  f"applications out of {model.n}")
+                  f"applications out of {model.n}, {quantile}")
         if use_model:
             why = (f"the sequence model is wider than the block bootstrap (blocks of {meta['block_length']:g}): "
                    f"{memory}")
