@@ -24,7 +24,6 @@ coordinates, ``n_finite`` finite eigenvalues, ``n_states`` first-order states.
 from __future__ import annotations
 
 import importlib.util
-import sys
 import warnings
 from pathlib import Path
 
@@ -33,6 +32,7 @@ import numpy as np
 from .. import paths, staleness
 from ..errors import BuildError, UserError
 from ..evaluator import Evaluator, sort_descending
+from ..runtime.modules import UnusableModule, import_generated
 from . import numeric, render
 from .backend import get as get_backend
 
@@ -106,20 +106,10 @@ def _load_module(folder: Path, name: str):
     if digest is None:
         raise CorruptEntry(f"{path}: missing, or its text does not match its content hash")
     module_name = f"modelgen_generated.{render.c_identifier(name)}_{digest[:16]}"
-    if module_name in sys.modules:
-        return sys.modules[module_name]
-    spec = importlib.util.spec_from_file_location(module_name, path)
-    module = importlib.util.module_from_spec(spec)
     try:
-        spec.loader.exec_module(module)
-    except Exception as exc:  # garbled text or bytecode: regenerate, never a traceback
-        raise CorruptEntry(f"{path}: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}") \
-            from None
-    missing = [attr for attr in REQUIRED if not hasattr(module, attr)]
-    if missing:
-        raise CorruptEntry(f"{path}: defines no {missing[0]!r}")
-    sys.modules[module_name] = module
-    return module
+        return import_generated(module_name, path, REQUIRED)
+    except UnusableModule as exc:  # garbled text or bytecode: regenerate, never a traceback
+        raise CorruptEntry(str(exc)) from None
 
 
 def load_generated(model) -> tuple[Path, object]:

@@ -18,13 +18,13 @@ without any symbolic work. Within a process the units are held by that key.
 
 from __future__ import annotations
 
-import importlib.util
 import inspect
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import paths, staleness
+from ..runtime.modules import UnusableModule, import_generated
 
 #: generator source files (relative to the package) whose text is part of every unit's key
 _GENERATOR_SOURCES = ("lawsim/unit.py", "symbolic/derive.py", "symbolic/expressions.py", "symbolic/spec.py")
@@ -229,18 +229,10 @@ def _load(path: Path, key: str):
     if not staleness.is_current(path, key):
         return None
     name = f"modelgen_law.{path.stem.replace('-', '_')}"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
     try:
-        spec.loader.exec_module(module)
-    except Exception:  # noqa: BLE001 - an unusable cache entry is regenerated
+        return import_generated(name, path, (*_FUNCTIONS, *_SCALAR, "NAME", "STRUCTURE"))
+    except UnusableModule:  # an unusable cache entry is regenerated
         return None
-    if not all(hasattr(module, attr) for attr in (*_FUNCTIONS, *_SCALAR, "NAME", "STRUCTURE")):
-        return None
-    sys.modules[name] = module
-    return module
 
 
 def _from_module(module, source: str, key: str, path: Path) -> LawUnit:
