@@ -21,10 +21,18 @@ of each are flipped (|p_i - truth_i| > 0.5); the same over the borrowing applica
 alone against their truth. The last rows: mean error, mean |error| and the largest |error|
 over the seeds, RMS of error / sd and the share of seeds whose truth lies in the interval.
 
+``--oracle``: the pooling is repeated on the same fits with the *generator's* population
+taken as known (its log-normal scatter of the parameters; in coefficient space its mean
+and covariance by Monte Carlo) instead of the fitted one, without replicates — what the
+best population model could give with these applications' likelihoods. ``--strategy
+output-error``: every application fitted by output error (the pooling then runs in
+parameter space). Both say whether the sd given the data is set by the population model,
+the estimator, or the data.
+
 Usage (from the repository root)::
 
     python benchmarks/bench_pooling.py [--seeds 0-9] [--applications 120] [--ramp-start 0.6]
-        [--model-error on|off]
+        [--model-error on|off] [--oracle] [--strategy auto|output-error]
 
 The tables in docs/identification.md: ``--seeds 0-9`` (development: the accuracy floor of
 ``modelgen.uq.pooled`` was chosen on them) and ``--seeds 100-109`` (held out).
@@ -33,6 +41,7 @@ The tables in docs/identification.md: ``--seeds 0-9`` (development: the accuracy
 from __future__ import annotations
 
 import argparse
+import copy
 import sys
 import tempfile
 import time
@@ -65,7 +74,71 @@ def _procedure_file(folder: Path, ramp_start: float) -> Path:
     return path
 
 
-def one_seed(seed: int, folder: Path, procedure: Path, n_apps: int, model_error: bool) -> dict:
+def _generator_population(metadata: dict, names: tuple, space: str, library):
+    """The generator's population of the pooled components: log-normal parameters (nominal,
+    scatter of ln) as a Population in parameter space, or its mean and covariance in the
+    library's coefficient space (Monte Carlo, 400 000 draws)."""
+    from modelgen.identify.population import Population
+
+    nominal, scatter = metadata["nominal_parameters"], metadata["parameter_scatter"]
+    if space != "coefficients":
+        return Population(names, np.ones(len(names), dtype=bool), np.log([nominal[k] for k in names]),
+                          np.diag([scatter[k] ** 2 for k in names]), 0, 0, 0, True, 0.0)
+    import sympy
+
+    rng = np.random.default_rng(20260)
+    draws = {k: nominal[k] * np.exp(scatter[k] * rng.standard_normal(400_000)) for k in names}
+    symbols = {k: sympy.Symbol(k) for k in names}     # names such as gamma are parameters, not functions
+    columns = [sympy.lambdify(list(symbols.values()), sympy.sympify(text, locals=symbols), "numpy")(
+               *(draws[k] for k in names))
+               for rate in library.rates for text in rate.coefficients]
+    c = np.column_stack([np.broadcast_to(col, (400_000,)) for col in columns])
+    labels = tuple(f"c{k}" for k in range(c.shape[1]))
+    return Population(labels, np.zeros(c.shape[1], dtype=bool), c.mean(axis=0), np.cov(c.T), 0, 0, 0, True, 0.0)
+
+
+def _oracle(ms, before: list, metadata: dict, seed: int, stable: np.ndarray) -> dict:
+    """P(stable) and its sd with the generator's population taken as known (module doc)."""
+    from modelgen.uq import pooled
+    from modelgen.uq.tasks import prepared_law
+
+    records = copy.deepcopy(before)
+    names = tuple(ms.parameter_names)
+    library = getattr(prepared_law(ms.source or ms.name), "library", None)
+    space = pooled._pooling_space(records, names, library)[0]
+    entry = pooled.pool_records(records, names, library, _generator_population(metadata, names, space, library))
+    if not entry.get("available"):
+        return {"oracle": float("nan"), "oracle_sd": float("nan")}
+    study = copy.copy(ms)
+    study.records = records
+    scale = ms.scale if ms.scale is not None else np.ones(len(records))
+    ps = pooled.stability_probabilities(study, scale, "auto", (seed, 0x9B, 0), 200)[0]["p_stable"]
+    return {"oracle": float(ps["expected"]), "oracle_sd": float(ps["sd"]), "oracle_err": ps["expected"] - stable.mean()}
+
+
+class _KeepRecords:
+    """Keeps a copy of the records the study pools (before the pooling changes them)."""
+
+    def __enter__(self):
+        from modelgen.uq import pooled
+
+        self.real, self.records = pooled.pool_records, None
+
+        def keeping(records, *args, **kwargs):
+            self.records = copy.deepcopy(records)
+            return self.real(records, *args, **kwargs)
+
+        pooled.pool_records = keeping
+        return self
+
+    def __exit__(self, *exc):
+        from modelgen.uq import pooled
+
+        pooled.pool_records = self.real
+
+
+def one_seed(seed: int, folder: Path, procedure: Path, n_apps: int, model_error: bool, oracle: bool = False,
+             strategy: str = "auto") -> dict:
     from modelgen import registry
     from modelgen.data import synthesize
     from modelgen.data.synth import read_truth
@@ -74,9 +147,11 @@ def one_seed(seed: int, folder: Path, procedure: Path, n_apps: int, model_error:
     data = folder / f"drags_{seed}.parquet"
     synthesize(data, n_applications=n_apps, seed=seed, procedure=str(procedure), model_error=model_error)
     opts = StudyOptions(models=(MODEL,), n_boot=20, extremes_check=False, sweeps=False, alphas=(0.0, 1.0),
-                        identification_draws=200, seed=seed)
+                        identification_draws=200, seed=seed,
+                        fit_options=None if strategy == "auto" else {"strategy": strategy})
     t0 = time.perf_counter()
-    res = run_study(data, options=opts)
+    with _KeepRecords() as kept:
+        res = run_study(data, options=opts)
     seconds = time.perf_counter() - t0
     ms = res.models[MODEL]
     truth = read_truth(data)
@@ -100,7 +175,8 @@ def one_seed(seed: int, folder: Path, procedure: Path, n_apps: int, model_error:
     n = len(ms.records)
     err = np.where(used, p_i - stable, 0.0)
     flipped = used & (np.abs(p_i - stable) > 0.5)
-    return {"seed": seed, "n": n, "non_id": int(np.sum(~ok)), "used": int(used.sum()),
+    extra = _oracle(ms, kept.records, truth["metadata"], seed, stable) if oracle else {}
+    return {**extra, "seed": seed, "n": n, "non_id": int(np.sum(~ok)), "used": int(used.sum()),
             "truth": float(stable.mean()), "dropped": float(np.mean(ms.nominal[ok & used] < 0)),
             "nominal": float(np.mean(ms.nominal[used] < 0)), "expected": float(ps["expected"]),
             "sd": float(ps["sd"]), "sd_within": float(ps.get("sd_within", np.nan)),
@@ -119,26 +195,29 @@ def main() -> int:
     parser.add_argument("--applications", type=int, default=120)
     parser.add_argument("--ramp-start", type=float, default=0.6)
     parser.add_argument("--model-error", choices=("on", "off"), default="on")
+    parser.add_argument("--oracle", action="store_true", help="also pool with the generator's population as known")
+    parser.add_argument("--strategy", choices=("auto", "output-error"), default="auto")
     args = parser.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         procedure = _procedure_file(folder, args.ramp_start)
         print(f"drags, {args.applications} applications, ramp-in from {args.ramp_start:g} of the set force, "
-              f"model-error process {args.model_error}")
+              f"model-error process {args.model_error}, strategy {args.strategy}")
         print("| seed | non-id | used | truth | dropped (former) | nominal, all | **P(stable) = mean P(stable|data)** "
               "| its sd (own / population) | 95 % interval | error from identified / borrowing (flipped) "
-              "| borrowing: truth / mean P | study s |")
-        print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+              "| borrowing: truth / mean P | study s |" + (" generator's population: P (sd) |" if args.oracle else ""))
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if args.oracle else ""))
         for seed in _seeds(args.seeds):
-            r = one_seed(seed, folder, procedure, args.applications, args.model_error == "on")
+            r = one_seed(seed, folder, procedure, args.applications, args.model_error == "on", args.oracle,
+                         args.strategy)
             rows.append(r)
             print(f"| {seed} | {r['non_id']} of {r['n']} | {r['used']} | {r['truth']:.3f} | {r['dropped']:.3f} | "
                   f"{r['nominal']:.3f} | **{r['expected']:.3f}** | {r['sd']:.3f} ({r['sd_within']:.3f} / "
                   f"{r['sd_population']:.3f}) | {r['lo']:.3f}–{r['hi']:.3f} | {r['err_id']:+.3f} ({r['flips_id']}) / "
                   f"{r['err_b']:+.3f} ({r['flips_b']}) | {r['truth_b']:.3f} / {r['expected_b']:.3f} | "
-                  f"{r['seconds']:.1f} |" + (f" pooling not available: {r['reason']}" if r.get("reason") else ""),
-                  flush=True)
+                  f"{r['seconds']:.1f} |" + (f" {r['oracle']:.3f} ({r['oracle_sd']:.3f}) |" if "oracle" in r else "")
+                  + (f" pooling not available: {r['reason']}" if r.get("reason") else ""), flush=True)
     truth = np.array([r["truth"] for r in rows])
     for label, key in (("dropped (former)", "dropped"), ("nominal, all", "nominal"),
                        ("mean P(stable|data)", "expected")):
@@ -160,7 +239,21 @@ def main() -> int:
     print(f"sd given the data: median {np.nanmedian(sd):.4f} (so |error| <= 0.02 is {0.02 / np.nanmedian(sd):.2f} sd)")
     share = np.mean([r["used"] / r["n"] for r in rows])
     print(f"applications contributing: {100 * share:.1f} %")
+    if any("oracle" in r for r in rows):
+        _print_oracle(rows, truth)
     return 0
+
+
+def _print_oracle(rows: list, truth: np.ndarray) -> None:
+    e = np.array([r.get("oracle", np.nan) for r in rows]) - truth
+    sd = np.array([r.get("oracle_sd", np.nan) for r in rows])
+    ok = np.isfinite(e) & np.isfinite(sd)
+    if not ok.any():
+        return
+    e, sd = e[ok], sd[ok]
+    print(f"generator's population taken as known: error mean {e.mean():+.4f}, mean |error| {np.abs(e).mean():.4f}, "
+          f"largest |error| {np.abs(e).max():.4f}, seeds within 0.02: {int(np.sum(np.abs(e) <= 0.02))} of {e.size}, "
+          f"RMS z {np.sqrt(np.mean((e / sd) ** 2)):.2f}, sd given the data: median {np.median(sd):.4f}")
 
 
 if __name__ == "__main__":

@@ -237,3 +237,34 @@ def test_pool_records_attaches_population_replicates():
     # the replicates scatter around the posterior, less than the posterior's own width
     sd = np.sqrt(np.diag(records[0].posterior["cov"]))
     assert np.all(np.std(rep["mean"], axis=0) < sd)
+
+
+def test_pool_records_with_a_known_population_uses_it_as_the_prior():
+    from modelgen.identify.population import Population
+    from modelgen.uq.pooled import ACCURACY_FLOOR
+
+    _, est, cov, gone = _procedure(n=60, seed=5)
+    names = ("a", "b", "c")
+
+    def records():
+        return [AppRecord("m", i + 1, "non-identifiable" if g else "ok", "", params=dict(zip(names, est[i])),
+                          covariance=cov[i]) for i, g in enumerate(gone)]
+
+    known = Population(names, np.ones(3, dtype=bool), MEAN, COV, 60, int((~gone).sum()), 0, True, 0.0)
+    recs = records()
+    entry = pool_records(recs, names, population=known)
+    assert entry["available"] and entry["n_population_replicates"] == 0
+    assert all("replicates" not in r.posterior for r in recs)
+    # the closed-form posterior under exactly that population (the floor on the estimates)
+    expect = posteriors(known, est, with_accuracy_floor(est, cov, ACCURACY_FLOOR))
+    got = np.log([r.posterior["mean"] for r in recs])
+    assert np.allclose(got, expect.mean, rtol=0, atol=1e-12)
+    # borrowing applications take the known population's conditional, not a fitted one's
+    fitted = records()
+    pool_records(fitted, names)
+    b = np.flatnonzero(gone)[0]
+    assert abs(np.log(recs[b].params["b"]) - np.log(fitted[b].params["b"])) > 1e-4
+    # a population of other components is refused with the reason
+    other = Population(("x", "y", "z"), np.ones(3, dtype=bool), MEAN, COV, 60, 60, 0, True, 0.0)
+    refused = pool_records(records(), names, population=other)
+    assert not refused["available"] and "pooled components are a, b, c" in refused["reason"]

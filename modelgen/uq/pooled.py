@@ -102,11 +102,12 @@ def _mapped_covariance(to_params, mean, cov):
     return np.einsum("npk,nkl,nql->npq", J, cov, J)
 
 
-def _population_posteriors(x, C, enter, pooled, labels, log):
+def _population_posteriors(x, C, enter, pooled, labels, log, known=None):
     """The population of the ``pooled`` components (accuracy floor added to every entering
     application's covariance), its replicates on resamples of the applications, and every
     application's posterior under each: (population, replicates, posteriors, (mean (n, d),
-    cov (n, d, d)) in the pooled space's natural units, [(mean, cov)] per replicate)."""
+    cov (n, d, d)) in the pooled space's natural units, [(mean, cov)] per replicate).
+    ``known``: a population of the pooled components taken as given (no fit, no replicates)."""
     from ..identify.population import fit_population, posteriors, replicate_populations, with_accuracy_floor
 
     j = np.flatnonzero(pooled)
@@ -114,8 +115,14 @@ def _population_posteriors(x, C, enter, pooled, labels, log):
     xj = np.where(enter[:, None], x[:, j], np.nan)
     Cj = np.where(enter[:, None, None], C[:, j][:, :, j], np.nan)
     Cj[enter] = with_accuracy_floor(xj[enter], Cj[enter], ACCURACY_FLOOR)
-    pop = fit_population(xj[enter], Cj[enter], [labels[k] for k in j], None if log is None else log[j])
-    replicas = replicate_populations(xj[enter], Cj[enter], pop, N_REPLICATES, seed=0)
+    if known is not None:
+        if tuple(known.names) != tuple(labels[k] for k in j):
+            raise ValueError(f"the given population describes {', '.join(known.names)}, the pooled components are "
+                             f"{', '.join(labels[k] for k in j)}")
+        pop, replicas = known, []
+    else:
+        pop = fit_population(xj[enter], Cj[enter], [labels[k] for k in j], None if log is None else log[j])
+        replicas = replicate_populations(xj[enter], Cj[enter], pop, N_REPLICATES, seed=0)
 
     def full(population):
         post = posteriors(population, xj, Cj)
@@ -228,7 +235,7 @@ def _population_centre(records: list, names: tuple, theta: np.ndarray) -> dict |
             "sd_log": {k: float(np.nanstd(logs[:, m])) for m, k in enumerate(names) if positive[m]}}
 
 
-def pool_records(records: list, names: tuple, library=None) -> dict:
+def pool_records(records: list, names: tuple, library=None, population=None) -> dict:
     """Fit the population of one model's applications and attach every posterior.
 
     ``records``: the model's :class:`~.tasks.AppRecord` list, modified in place:
@@ -240,7 +247,11 @@ def pool_records(records: list, names: tuple, library=None) -> dict:
     when every usable fit carries its coefficient likelihood (equation error), the
     population is fitted in coefficient space, where the likelihood is exactly Gaussian and
     a direction one application does not determine has zero information instead of a
-    parameter flagged NaN. Returns ``results.MODEL.pooling`` without the probabilities."""
+    parameter flagged NaN. ``population``: a :class:`~modelgen.identify.population.Population`
+    of the pooled components (names ``c0..`` in coefficient space, the parameter names
+    otherwise) taken as known instead of fitted, without replicates — e.g. the generator's
+    own population in ``benchmarks/bench_pooling.py --oracle``. Returns
+    ``results.MODEL.pooling`` without the probabilities."""
     names = tuple(names)
     n_nonid = sum(r.status == "non-identifiable" for r in records)
     base = {"n_non_identifiable": int(n_nonid), "method": METHOD}
@@ -254,7 +265,7 @@ def pool_records(records: list, names: tuple, library=None) -> dict:
     if not pooled.any():
         return {"available": False, "reason": "fewer than two applications determine any parameter", **base}
     try:
-        pop, replicas, post, own, rep = _population_posteriors(x, C, enter, pooled, labels, log)
+        pop, replicas, post, own, rep = _population_posteriors(x, C, enter, pooled, labels, log, population)
     except (ValueError, np.linalg.LinAlgError) as exc:
         return {"available": False, "reason": f"population not estimable: {exc}", **base}
     theta, theta_cov = _in_parameters(space, library, *own)
