@@ -151,3 +151,4 @@ def test_report_gives_p_stable_given_data_where_it_was_computed(result, tmp_path
     row = html[html.index("P(stable | data): each"):]
     row = row[:row.index("</tr>")]
     assert row.count("<td>") == 2 and "<td>–</td>" in row and "0.326 (0.315 … 0.338)" in row
+    assert "model error not in it" in row        # the interval is the identification's alone
