@@ -116,6 +116,20 @@ def _oracle(ms, before: list, metadata: dict, seed: int, stable: np.ndarray) -> 
     return {"oracle": float(ps["expected"]), "oracle_sd": float(ps["sd"]), "oracle_err": ps["expected"] - stable.mean()}
 
 
+#: bands of |ln(set power / median set power)|: how far an application's operating point lies
+#: from the reference the model runs at (the similarity's q_ref is the median)
+DISTANCE_BANDS = (0.0, 0.15, 0.5, 0.9, np.inf)
+
+
+def _by_distance(p: np.ndarray, power: np.ndarray, used: np.ndarray) -> np.ndarray:
+    """(bands, 2): applications and their sum of p (1 - p) (the share's variance given the
+    data, times n^2) per band of distance from the reference operating point."""
+    d = np.abs(np.log(power / np.median(power[used])))
+    v = np.where(used, p * (1.0 - p), 0.0)
+    band = np.digitize(d, DISTANCE_BANDS[1:-1])
+    return np.array([[np.sum(used & (band == b)), np.sum(v[band == b])] for b in range(len(DISTANCE_BANDS) - 1)])
+
+
 class _KeepRecords:
     """Keeps a copy of the records the study pools (before the pooling changes them)."""
 
@@ -176,6 +190,7 @@ def one_seed(seed: int, folder: Path, procedure: Path, n_apps: int, model_error:
     err = np.where(used, p_i - stable, 0.0)
     flipped = used & (np.abs(p_i - stable) > 0.5)
     extra = _oracle(ms, kept.records, truth["metadata"], seed, stable) if oracle else {}
+    extra["by_distance"] = _by_distance(p_i, np.asarray(truth["set_power"], dtype=np.float64), used)
     return {**extra, "seed": seed, "n": n, "non_id": int(np.sum(~ok)), "used": int(used.sum()),
             "truth": float(stable.mean()), "dropped": float(np.mean(ms.nominal[ok & used] < 0)),
             "nominal": float(np.mean(ms.nominal[used] < 0)), "expected": float(ps["expected"]),
@@ -218,6 +233,19 @@ def main() -> int:
                   f"{r['err_b']:+.3f} ({r['flips_b']}) | {r['truth_b']:.3f} / {r['expected_b']:.3f} | "
                   f"{r['seconds']:.1f} |" + (f" {r['oracle']:.3f} ({r['oracle_sd']:.3f}) |" if "oracle" in r else "")
                   + (f" pooling not available: {r['reason']}" if r.get("reason") else ""), flush=True)
+    groups = [_seeds(part) for part in args.seeds.split(",")]
+    for group in groups if len(groups) > 1 else []:
+        chosen = [r for r in rows if r["seed"] in group]
+        print(f"seeds {group[0]}-{group[-1]}:")
+        _summarise(chosen)
+    if len(groups) > 1:
+        print(f"all {len(rows)} seeds:")
+    _summarise(rows)
+    return 0
+
+
+def _summarise(rows: list) -> None:
+    """The summary lines over ``rows`` (module doc)."""
     truth = np.array([r["truth"] for r in rows])
     for label, key in (("dropped (former)", "dropped"), ("nominal, all", "nominal"),
                        ("mean P(stable|data)", "expected")):
@@ -239,9 +267,13 @@ def main() -> int:
     print(f"sd given the data: median {np.nanmedian(sd):.4f} (so |error| <= 0.02 is {0.02 / np.nanmedian(sd):.2f} sd)")
     share = np.mean([r["used"] / r["n"] for r in rows])
     print(f"applications contributing: {100 * share:.1f} %")
+    if any("by_distance" in r for r in rows):
+        t = np.sum([r["by_distance"] for r in rows if "by_distance" in r], axis=0)
+        bands = [f"{a:g}-{b:g}" for a, b in zip(DISTANCE_BANDS[:-1], DISTANCE_BANDS[1:])]
+        print("sum of p (1 - p) per application, by |ln(power / median power)|: "
+              + ", ".join(f"{b}: {v / max(k, 1):.4f} ({int(k)} applications)" for b, (k, v) in zip(bands, t)))
     if any("oracle" in r for r in rows):
         _print_oracle(rows, truth)
-    return 0
 
 
 def _print_oracle(rows: list, truth: np.ndarray) -> None:
