@@ -19,7 +19,13 @@ may lie from it; its two parts, the applications' own uncertainty and the popula
 over the identified and over the borrowing applications (each divided by n), and how many
 of each are flipped (|p_i - truth_i| > 0.5); the same over the borrowing applications
 alone against their truth. The last rows: mean error, mean |error| and the largest |error|
-over the seeds, RMS of error / sd and the share of seeds whose truth lies in the interval.
+over the seeds, RMS of error / sd and the share of seeds whose truth lies in the interval
+(per group of seeds, e.g. ``--seeds 0-9,100-109``, and over all); the sum of
+``p_i (1 - p_i)`` per application by how far its power level lies from the median (the
+reference the model runs at); and the same error lines against the *truth as measured*:
+each application's mean patch level of the model-error process folded into its law (the
+Ostermeyer steady coefficient is proportional to gamma, so a constant factor ``1 + m`` on
+the coefficient is the law with ``gamma (1 + m)``; without the process it is the truth).
 
 ``--oracle``: the pooling is repeated on the same fits with the *generator's* population
 taken as known (its log-normal scatter of the parameters; in coefficient space its mean
@@ -116,6 +122,30 @@ def _oracle(ms, before: list, metadata: dict, seed: int, stable: np.ndarray) -> 
     return {"oracle": float(ps["expected"]), "oracle_sd": float(ps["sd"]), "oracle_err": ps["expected"] - stable.mean()}
 
 
+def _as_measured_truth(data: Path, params: dict, scale, applications) -> np.ndarray:
+    """(n,) bool: stable with each application's mean patch level folded into its law.
+
+    The model-error process multiplies the law's coefficient by ``1 + patch`` (a level
+    carried from application to application, a drift and cycles inside one). The
+    Ostermeyer steady coefficient is proportional to gamma, so a constant factor is the law
+    itself with gamma (1 + m): the friction as measured in that application, which no fit
+    of the law can tell from gamma. Without the process this is the truth."""
+    import pyarrow.parquet as pq
+
+    from modelgen import registry
+    from modelgen.data.synth import truth_path
+    from modelgen.uq.study import _model_units
+
+    table = pq.read_table(truth_path(data), columns=["application", "patch"])
+    app = table.column("application").to_numpy()
+    patch = table.column("patch").to_numpy()
+    index = np.searchsorted(np.asarray(applications), app)
+    level = np.bincount(index, patch, minlength=len(applications)) / np.maximum(
+        np.bincount(index, minlength=len(applications)), 1)
+    folded = {**params, "gamma": params["gamma"] * (1.0 + level)}
+    return np.asarray(registry.evaluator(MODEL, "auto").max_real(_model_units(MODEL, folded, scale))) < 0
+
+
 #: bands of |ln(set power / median set power)|: how far an application's operating point lies
 #: from the reference the model runs at (the similarity's q_ref is the median)
 DISTANCE_BANDS = (0.0, 0.15, 0.5, 0.9, np.inf)
@@ -172,6 +202,7 @@ def one_seed(seed: int, folder: Path, procedure: Path, n_apps: int, model_error:
     params = {k: np.asarray(truth[k], dtype=np.float64) for k in ms.parameter_names}
     true_re = np.asarray(registry.evaluator(MODEL, "auto").max_real(_model_units(MODEL, params, ms.scale)))
     stable = true_re < 0
+    measured = _as_measured_truth(data, params, ms.scale, truth["application"])
     ok = np.array([r.status == "ok" for r in ms.records])
     borrowed = np.array([bool(r.borrowed) for r in ms.records])
     used = np.isfinite(ms.nominal)
@@ -191,6 +222,7 @@ def one_seed(seed: int, folder: Path, procedure: Path, n_apps: int, model_error:
     flipped = used & (np.abs(p_i - stable) > 0.5)
     extra = _oracle(ms, kept.records, truth["metadata"], seed, stable) if oracle else {}
     extra["by_distance"] = _by_distance(p_i, np.asarray(truth["set_power"], dtype=np.float64), used)
+    extra["truth_measured"] = float(measured.mean())
     return {**extra, "seed": seed, "n": n, "non_id": int(np.sum(~ok)), "used": int(used.sum()),
             "truth": float(stable.mean()), "dropped": float(np.mean(ms.nominal[ok & used] < 0)),
             "nominal": float(np.mean(ms.nominal[used] < 0)), "expected": float(ps["expected"]),
@@ -274,6 +306,22 @@ def _summarise(rows: list) -> None:
               + ", ".join(f"{b}: {v / max(k, 1):.4f} ({int(k)} applications)" for b, (k, v) in zip(bands, t)))
     if any("oracle" in r for r in rows):
         _print_oracle(rows, truth)
+    _print_as_measured(rows)
+
+
+def _print_as_measured(rows: list) -> None:
+    """Against the truth as measured (each application's mean patch level in its law)."""
+    rows = [r for r in rows if "truth_measured" in r and np.isfinite(r["expected"])]
+    if not rows:
+        return
+    t = np.array([r["truth_measured"] for r in rows])
+    e = np.array([r["expected"] for r in rows]) - t
+    z = e / np.array([r["sd"] for r in rows])
+    inside = sum(r["lo"] <= r["truth_measured"] <= r["hi"] for r in rows)
+    print(f"against the truth as measured (mean patch level in each application's law): error mean {e.mean():+.4f}, "
+          f"mean |error| {np.abs(e).mean():.4f}, largest |error| {np.abs(e).max():.4f}, seeds within 0.02: "
+          f"{int(np.sum(np.abs(e) <= 0.02))} of {e.size}, RMS z {np.sqrt(np.mean(z ** 2)):.2f}, inside the 95 % "
+          f"interval {inside} of {len(rows)}")
 
 
 def _print_oracle(rows: list, truth: np.ndarray) -> None:
