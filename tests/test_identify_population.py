@@ -253,7 +253,7 @@ def test_pool_records_with_a_known_population_uses_it_as_the_prior():
     known = Population(names, np.ones(3, dtype=bool), MEAN, COV, 60, int((~gone).sum()), 0, True, 0.0)
     recs = records()
     entry = pool_records(recs, names, population=known)
-    assert entry["available"] and entry["n_population_replicates"] == 0
+    assert entry["available"] and entry["n_population_replicates"] == 0 and entry["population_known"]
     assert all("replicates" not in r.posterior for r in recs)
     # the closed-form posterior under exactly that population (the floor on the estimates)
     expect = posteriors(known, est, with_accuracy_floor(est, cov, ACCURACY_FLOOR))

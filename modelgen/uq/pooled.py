@@ -280,9 +280,11 @@ def pool_records(records: list, names: tuple, library=None, population=None) -> 
         "log_likelihood": float(pop.log_likelihood),
         "accuracy_floor": ACCURACY_FLOOR, "n_population_replicates": len(replicas),
     }
-    population = _population_centre(records, names, theta)
-    if population is not None:
-        entry["population"] = population
+    if population is not None:      # given, not fitted: say so beside the method
+        entry["population_known"] = True
+    centre = _population_centre(records, names, theta)
+    if centre is not None:
+        entry["population"] = centre
     return entry
 
 
