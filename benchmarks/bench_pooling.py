@@ -231,8 +231,10 @@ def one_seed(seed: int, folder: Path, procedure: Path, n_apps: int, model_error:
             "lo": float(ps.get("lo", np.nan)), "hi": float(ps.get("hi", np.nan)),
             "err_id": float(err[~borrowed].sum() / n), "err_b": float(err[borrowed].sum() / n),
             "flips_id": int(np.sum(flipped & ~borrowed)), "flips_b": int(np.sum(flipped & borrowed)),
-            "truth_b": float(stable[borrowed].mean()) if borrowed.any() else float("nan"),
-            "expected_b": float(np.mean(p_i[borrowed])) if borrowed.any() else float("nan"),
+            # over the borrowing applications the study uses (one whose posterior point has no
+            # valid steady state is flagged and not used)
+            "truth_b": float(stable[borrowed & used].mean()) if (borrowed & used).any() else float("nan"),
+            "expected_b": float(np.mean(p_i[borrowed & used])) if (borrowed & used).any() else float("nan"),
             "seconds": seconds}
 
 
