@@ -268,3 +268,14 @@ def test_pool_records_with_a_known_population_uses_it_as_the_prior():
     other = Population(("x", "y", "z"), np.ones(3, dtype=bool), MEAN, COV, 60, 60, 0, True, 0.0)
     refused = pool_records(records(), names, population=other)
     assert not refused["available"] and "pooled components are a, b, c" in refused["reason"]
+
+
+def test_misfit_note_names_the_output_whose_residual_is_not_noise():
+    from modelgen.uq.pooled import MISFIT_NOTE, misfit_note
+
+    # the law fitted to data it generated: the residual is the noise (0.02-0.04 after smoothing)
+    assert misfit_note({"median": {"structured": {"mu": 0.026, "T_p": 0.028}}}) == ""
+    assert misfit_note(None) == "" and misfit_note({"median": {"structured": {"mu": float("nan")}}}) == ""
+    note = misfit_note({"median": {"structured": {"mu": 0.51, "T_p": 0.028, "x": MISFIT_NOTE + 0.01}}})
+    assert note.startswith("the fitted law leaves a systematic misfit in mu (median 51 %")
+    assert "does not cover" in note

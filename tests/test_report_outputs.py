@@ -152,3 +152,8 @@ def test_report_gives_p_stable_given_data_where_it_was_computed(result, tmp_path
     row = row[:row.index("</tr>")]
     assert row.count("<td>") == 2 and "<td>–</td>" in row and "0.326 (0.315 … 0.338)" in row
     assert "model error not in it" in row        # the interval is the identification's alone
+    assert "misfit" not in row
+    summary["results"]["m_ostermeyer"]["pooling"]["p_stable"]["misfit_note"] = "the fitted law leaves a misfit"
+    html = render(summary, [], {}, {n: n for n in summary["results"]})
+    row = html[html.index("P(stable | data): each"):]
+    assert "0.326 (0.315 … 0.338); the fitted law leaves a misfit" in row[:row.index("</tr>")]

@@ -181,7 +181,8 @@ def _echo_results(summary: dict, out_dir, seconds: float) -> None:
             click.echo(f"{name}: P(stable | data) = {given_data['expected']:.4f}, "
                        f"{100 * given_data['level']:.0f} % {given_data['lo']:.4f}..{given_data['hi']:.4f} "
                        "(each application's identification uncertainty as a probability of stability; "
-                       "this sequence of applications only, model error not in it)")
+                       "this sequence of applications only, model error not in it)"
+                       + (f"; {given_data['misfit_note']}" if given_data.get("misfit_note") else ""))
         if fit.get("sentence"):
             click.echo(f"{name}: {fit['sentence']}")
     if summary["data"].get("synthetic"):

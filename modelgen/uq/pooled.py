@@ -17,7 +17,9 @@ their own estimate as the nominal one (their posterior differs from it by the sh
 ``P(stable | data of application i)`` by seeded draws through the model's evaluator under
 every replicate (the posterior predictive), and P(stable) as the mean of those with the
 standard deviation of the realised share given the data, the population's uncertainty
-included (``results.MODEL.pooling.p_stable``: ``expected``, ``sd``, ``lo``, ``hi``).
+included (``results.MODEL.pooling.p_stable``: ``expected``, ``sd``, ``lo``, ``hi``), and
+``misfit_note`` (:func:`misfit_note`): in words, when the fitted law leaves a systematic
+misfit that the interval does not cover.
 """
 
 from __future__ import annotations
@@ -366,6 +368,26 @@ class _PosteriorDraws:
             yield where[first:first + a], X, outside
 
 
+#: median over the applications of an output's systematic residual share
+#: (``adequacy_structured``, :mod:`modelgen.identify.adequacy`) above which the interval of
+#: P(stable | data) carries a note that it does not cover the misfit: fits of the law to data
+#: it generated give 0.026-0.029 (the smoothing; benchmarks/bench_pooling.py, model-error
+#: process off, seeds 0-9), with the process on 0.50-0.58 (seeds 0-5)
+MISFIT_NOTE = 0.1
+
+
+def misfit_note(adequacy: dict | None) -> str:
+    """The note on P(stable | data) when the fitted law leaves a systematic misfit (the
+    largest median ``structured`` share over the outputs above :data:`MISFIT_NOTE`), or ""."""
+    median = ((adequacy or {}).get("median") or {}).get("structured") or {}
+    worst = {k: float(v) for k, v in median.items() if v is not None and np.isfinite(v) and v > MISFIT_NOTE}
+    if not worst:
+        return ""
+    name, share = max(worst.items(), key=lambda kv: kv[1])
+    return (f"the fitted law leaves a systematic misfit in {name} (median {100 * share:.0f} % of the residual is "
+            "not noise): the interval does not cover what that misfit does to the parameters")
+
+
 def stability_probabilities(ms, s: np.ndarray, backend: str, seed, n_draws: int) -> tuple[dict, dict]:
     """``P(stable | data)`` per application from seeded draws of its posterior under every
     population replicate (the posterior predictive: the population's own uncertainty
@@ -425,7 +447,7 @@ def stability_probabilities(ms, s: np.ndarray, backend: str, seed, n_draws: int)
         "borrowing_expected": float(np.nanmean(verdict[usable & borrowed])) if (usable & borrowed).any() else None,
         "n_applications": int(usable.sum()), "n_with_posterior": int((has & usable).sum()),
         "n_draws": int(B * k), "n_population_replicates": int(B), "n_draws_outside": n_outside,
-        "n_invalid_draws": n_invalid,
+        "n_invalid_draws": n_invalid, "misfit_note": misfit_note(ms.summary.get("adequacy")),
         "method": "mean over the usable applications of P(stable | data of the application): the share of "
                   f"stable draws of its posterior, {k} under each of {B} population replicates (applications "
                   "without a covariance: their 0/1 verdict); sd = sqrt(E_b[sum_i p_ib (1 - p_ib)] / n^2 + "
