@@ -17,7 +17,9 @@ their own estimate as the nominal one (their posterior differs from it by the sh
 ``P(stable | data of application i)`` by seeded draws through the model's evaluator under
 every replicate (the posterior predictive), and P(stable) as the mean of those with the
 standard deviation of the realised share given the data, the population's uncertainty
-included (``results.MODEL.pooling.p_stable``: ``expected``, ``sd``, ``lo``, ``hi``).
+included (``results.MODEL.pooling.p_stable``: ``expected``, ``sd``, ``lo``, ``hi``), and
+``misfit_note`` (:func:`misfit_note`): in words, when the fitted law leaves a systematic
+misfit that the interval does not cover.
 """
 
 from __future__ import annotations
@@ -102,11 +104,12 @@ def _mapped_covariance(to_params, mean, cov):
     return np.einsum("npk,nkl,nql->npq", J, cov, J)
 
 
-def _population_posteriors(x, C, enter, pooled, labels, log):
+def _population_posteriors(x, C, enter, pooled, labels, log, known=None):
     """The population of the ``pooled`` components (accuracy floor added to every entering
     application's covariance), its replicates on resamples of the applications, and every
     application's posterior under each: (population, replicates, posteriors, (mean (n, d),
-    cov (n, d, d)) in the pooled space's natural units, [(mean, cov)] per replicate)."""
+    cov (n, d, d)) in the pooled space's natural units, [(mean, cov)] per replicate).
+    ``known``: a population of the pooled components taken as given (no fit, no replicates)."""
     from ..identify.population import fit_population, posteriors, replicate_populations, with_accuracy_floor
 
     j = np.flatnonzero(pooled)
@@ -114,8 +117,14 @@ def _population_posteriors(x, C, enter, pooled, labels, log):
     xj = np.where(enter[:, None], x[:, j], np.nan)
     Cj = np.where(enter[:, None, None], C[:, j][:, :, j], np.nan)
     Cj[enter] = with_accuracy_floor(xj[enter], Cj[enter], ACCURACY_FLOOR)
-    pop = fit_population(xj[enter], Cj[enter], [labels[k] for k in j], None if log is None else log[j])
-    replicas = replicate_populations(xj[enter], Cj[enter], pop, N_REPLICATES, seed=0)
+    if known is not None:
+        if tuple(known.names) != tuple(labels[k] for k in j):
+            raise ValueError(f"the given population describes {', '.join(known.names)}, the pooled components are "
+                             f"{', '.join(labels[k] for k in j)}")
+        pop, replicas = known, []
+    else:
+        pop = fit_population(xj[enter], Cj[enter], [labels[k] for k in j], None if log is None else log[j])
+        replicas = replicate_populations(xj[enter], Cj[enter], pop, N_REPLICATES, seed=0)
 
     def full(population):
         post = posteriors(population, xj, Cj)
@@ -228,7 +237,7 @@ def _population_centre(records: list, names: tuple, theta: np.ndarray) -> dict |
             "sd_log": {k: float(np.nanstd(logs[:, m])) for m, k in enumerate(names) if positive[m]}}
 
 
-def pool_records(records: list, names: tuple, library=None) -> dict:
+def pool_records(records: list, names: tuple, library=None, population=None) -> dict:
     """Fit the population of one model's applications and attach every posterior.
 
     ``records``: the model's :class:`~.tasks.AppRecord` list, modified in place:
@@ -240,7 +249,11 @@ def pool_records(records: list, names: tuple, library=None) -> dict:
     when every usable fit carries its coefficient likelihood (equation error), the
     population is fitted in coefficient space, where the likelihood is exactly Gaussian and
     a direction one application does not determine has zero information instead of a
-    parameter flagged NaN. Returns ``results.MODEL.pooling`` without the probabilities."""
+    parameter flagged NaN. ``population``: a :class:`~modelgen.identify.population.Population`
+    of the pooled components (names ``c0..`` in coefficient space, the parameter names
+    otherwise) taken as known instead of fitted, without replicates — e.g. the generator's
+    own population in ``benchmarks/bench_pooling.py --oracle``. Returns
+    ``results.MODEL.pooling`` without the probabilities."""
     names = tuple(names)
     n_nonid = sum(r.status == "non-identifiable" for r in records)
     base = {"n_non_identifiable": int(n_nonid), "method": METHOD}
@@ -254,7 +267,7 @@ def pool_records(records: list, names: tuple, library=None) -> dict:
     if not pooled.any():
         return {"available": False, "reason": "fewer than two applications determine any parameter", **base}
     try:
-        pop, replicas, post, own, rep = _population_posteriors(x, C, enter, pooled, labels, log)
+        pop, replicas, post, own, rep = _population_posteriors(x, C, enter, pooled, labels, log, population)
     except (ValueError, np.linalg.LinAlgError) as exc:
         return {"available": False, "reason": f"population not estimable: {exc}", **base}
     theta, theta_cov = _in_parameters(space, library, *own)
@@ -269,9 +282,11 @@ def pool_records(records: list, names: tuple, library=None) -> dict:
         "log_likelihood": float(pop.log_likelihood),
         "accuracy_floor": ACCURACY_FLOOR, "n_population_replicates": len(replicas),
     }
-    population = _population_centre(records, names, theta)
-    if population is not None:
-        entry["population"] = population
+    if population is not None:      # given, not fitted: say so beside the method
+        entry["population_known"] = True
+    centre = _population_centre(records, names, theta)
+    if centre is not None:
+        entry["population"] = centre
     return entry
 
 
@@ -353,6 +368,26 @@ class _PosteriorDraws:
             yield where[first:first + a], X, outside
 
 
+#: median over the applications of an output's systematic residual share
+#: (``adequacy_structured``, :mod:`modelgen.identify.adequacy`) above which the interval of
+#: P(stable | data) carries a note that it does not cover the misfit: fits of the law to data
+#: it generated give 0.026-0.029 (the smoothing; benchmarks/bench_pooling.py, model-error
+#: process off, seeds 0-9), with the process on 0.50-0.58 (seeds 0-5)
+MISFIT_NOTE = 0.1
+
+
+def misfit_note(adequacy: dict | None) -> str:
+    """The note on P(stable | data) when the fitted law leaves a systematic misfit (the
+    largest median ``structured`` share over the outputs above :data:`MISFIT_NOTE`), or ""."""
+    median = ((adequacy or {}).get("median") or {}).get("structured") or {}
+    worst = {k: float(v) for k, v in median.items() if v is not None and np.isfinite(v) and v > MISFIT_NOTE}
+    if not worst:
+        return ""
+    name, share = max(worst.items(), key=lambda kv: kv[1])
+    return (f"the fitted law leaves a systematic misfit in {name} (median {100 * share:.0f} % of the residual is "
+            "not noise): the interval does not cover what that misfit does to the parameters")
+
+
 def stability_probabilities(ms, s: np.ndarray, seed, n_draws: int) -> tuple[dict, dict]:
     """``P(stable | data)`` per application from seeded draws of its posterior under every
     population replicate (the posterior predictive: the population's own uncertainty
@@ -411,7 +446,7 @@ def stability_probabilities(ms, s: np.ndarray, seed, n_draws: int) -> tuple[dict
         "borrowing_expected": float(np.nanmean(verdict[usable & borrowed])) if (usable & borrowed).any() else None,
         "n_applications": int(usable.sum()), "n_with_posterior": int((has & usable).sum()),
         "n_draws": int(B * k), "n_population_replicates": int(B), "n_draws_outside": n_outside,
-        "n_invalid_draws": n_invalid,
+        "n_invalid_draws": n_invalid, "misfit_note": misfit_note(ms.summary.get("adequacy")),
         "method": "mean over the usable applications of P(stable | data of the application): the share of "
                   f"stable draws of its posterior, {k} under each of {B} population replicates (applications "
                   "without a covariance: their 0/1 verdict); sd = sqrt(E_b[sum_i p_ib (1 - p_ib)] / n^2 + "
