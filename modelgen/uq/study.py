@@ -493,12 +493,18 @@ def _monte_carlo(ms: ModelStudy, opts: StudyOptions, executor: Executor, model_i
 
 # ----------------------------------------------------------------------------- driver
 def _versions() -> dict:
+    """Versions of Python and the packages the study rests on: an imported module's own
+    ``__version__``, else the installed distribution's metadata (importing matplotlib, dask
+    and distributed only to read their versions cost the study's process 0.3-0.6 s)."""
+    import importlib.metadata
     import platform
+    import sys
 
     out = {"python": platform.python_version()}
     for mod in ("modelgen", "numpy", "scipy", "sympy", "matplotlib", "dask", "distributed"):
         try:
-            out[mod] = __import__(mod).__version__
+            loaded = sys.modules.get(mod)
+            out[mod] = loaded.__version__ if loaded is not None else importlib.metadata.version(mod)
         except Exception:  # a missing optional package is recorded, not fatal
             out[mod] = "not installed"
     return out
