@@ -58,7 +58,7 @@ from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 
 import numpy as np
-from scipy import special, stats
+from scipy import special
 
 #: fewer usable applications than this: no model is fitted
 MIN_APPLICATIONS = 20
@@ -135,8 +135,26 @@ class LongRun:
 
 def normal_scores(x: np.ndarray) -> np.ndarray:
     """``Phi^-1((rank - 1/2) / n)`` of a 1-D series (average ranks for ties)."""
-    r = stats.rankdata(x)
+    r = average_ranks(x)
     return special.ndtri((r - 0.5) / x.size)
+
+
+def average_ranks(x: np.ndarray) -> np.ndarray:
+    """Ranks 1..n of a 1-D series, ties given their average rank; all NaN when one value is
+    NaN. The same numbers as ``scipy.stats.rankdata`` (half-integers, exact in floating point),
+    without importing scipy.stats (0.3-0.5 s of a study's start-up for this one function)."""
+    x = np.asarray(x, dtype=np.float64).ravel()
+    if np.isnan(x).any():
+        return np.full(x.size, np.nan)
+    order = np.argsort(x, kind="stable")
+    ordered = x[order]
+    first = np.r_[True, ordered[1:] != ordered[:-1]]   # the first of each run of equal values
+    run = np.cumsum(first) - 1
+    starts = np.flatnonzero(first)
+    ends = np.r_[starts[1:], x.size]                  # one past the last of each run
+    ranks = np.empty(x.size)
+    ranks[order] = 0.5 * (starts + ends + 1)[run]
+    return ranks
 
 
 def indicator_autocovariance(rho: np.ndarray, p: float) -> np.ndarray:
