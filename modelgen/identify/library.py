@@ -261,7 +261,72 @@ def known_structure(law) -> Library:
     Uses ``law.name``, ``law.params``, ``law.states``, ``law.inputs`` and ``law.rates``.
     Raises :class:`modelgen.errors.UserError` if a rate is not a polynomial in states and
     inputs, or if the coefficients do not determine the parameters uniquely.
+
+    The derivation (sympy's expand, simplify and solve: 0.2-0.4 s with the imports it pulls
+    in) is cached in the user's cache folder, keyed by the law's exact symbolic form
+    (``srepr``: names, assumptions and rates), this module's code and the sympy version; an
+    entry that does not read back as a library is derived again.
     """
+    path = _library_cache_path(law)
+    cached = _read_library(path)
+    if cached is not None:
+        return cached
+    library = _derive_known_structure(law)
+    _write_library(path, library)
+    return library
+
+
+def _library_cache_path(law):
+    """The cache file of ``law``'s known-structure library (a JSON file)."""
+    import hashlib
+    from pathlib import Path
+
+    import sympy
+
+    from modelgen import paths
+
+    text = repr((str(law.name), [sympy.srepr(x) for x in law.states], [sympy.srepr(x) for x in law.inputs],
+                 [sympy.srepr(x) for x in law.params], [sympy.srepr(sympy.sympify(r)) for r in law.rates],
+                 sympy.__version__, hashlib.sha256(Path(__file__).read_bytes()).hexdigest()))
+    digest = hashlib.sha256(text.encode()).hexdigest()[:24]
+    return paths.cache_dir() / "symbolic" / f"library-{digest}.json"
+
+
+def _read_library(path) -> Library | None:
+    """The library cached at ``path``, or None (missing, unreadable or not a library)."""
+    import json
+
+    try:
+        d = json.loads(path.read_text())
+        rates = tuple(RateTerms(str(r["state"]), tuple(tuple(int(e) for e in row) for row in r["exponents"]),
+                                tuple(str(c) for c in r["coefficients"])) for r in d["rates"])
+        return Library(name=str(d["name"]), variables=tuple(str(v) for v in d["variables"]),
+                       states=tuple(str(v) for v in d["states"]), rates=rates,
+                       parameters=tuple(str(v) for v in d["parameters"]),
+                       parameter_map={str(k): str(v) for k, v in d["parameter_map"].items()})
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def _write_library(path, library: Library) -> None:
+    """Cache ``library`` at ``path`` (atomically); an unwritable cache only costs time."""
+    import json
+
+    from modelgen.runtime.atomic import write_text
+
+    d = {"name": library.name, "variables": list(library.variables), "states": list(library.states),
+         "rates": [{"state": r.state, "exponents": [list(e) for e in r.exponents],
+                    "coefficients": list(r.coefficients)} for r in library.rates],
+         "parameters": list(library.parameters), "parameter_map": dict(library.parameter_map)}
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_text(path, json.dumps(d, indent=1) + "\n", fsync=False)
+    except OSError:
+        pass
+
+
+def _derive_known_structure(law) -> Library:
+    """:func:`known_structure` without its cache."""
     from modelgen.errors import UserError
 
     states = tuple(law.states)
