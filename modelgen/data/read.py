@@ -304,9 +304,10 @@ def _ids(values, row0: int, path: Path, col: str) -> np.ndarray:
     numbers below 2**53, the largest range in which a float holds every integer exactly.
     """
     import pyarrow as pa
-    import pyarrow.compute as pc
 
     if pa.types.is_string(values.type) or pa.types.is_large_string(values.type):
+        import pyarrow.compute as pc   # text ids only: importing it costs the data stage 0.1 s
+
         text = pc.utf8_trim_whitespace(values)
         try:
             values = pc.cast(text, pa.int64())
@@ -317,8 +318,8 @@ def _ids(values, row0: int, path: Path, col: str) -> np.ndarray:
         k = int(np.flatnonzero(values.is_null().to_numpy(zero_copy_only=False))[0])
         raise DataFileError(f"application id missing at row {row0 + k + 1}", source=str(path))
     if pa.types.is_integer(values.type):
-        if values.type == pa.uint64() and len(values) and pc.max(values).as_py() > np.iinfo(np.int64).max:
-            k = int(np.argmax(values.to_numpy() > np.iinfo(np.int64).max))
+        if values.type == pa.uint64() and len(values) and _to_numpy(values).max() > np.iinfo(np.int64).max:
+            k = int(np.argmax(_to_numpy(values) > np.iinfo(np.int64).max))
             raise DataFileError(f"application id {values[k].as_py()} at row {row0 + k + 1} is too large "
                                 f"(ids are integers below 2**63)", source=str(path))
         ids = _to_numpy(values).astype(np.int64)
