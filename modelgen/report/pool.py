@@ -16,6 +16,7 @@ import concurrent.futures
 import concurrent.futures.process
 import multiprocessing
 import os
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -45,6 +46,19 @@ def _ready() -> bool:
     from . import figures
 
     figures.mean_cof_histogram([0.4, 0.5])
+    return True
+
+
+def _warm_worker() -> None:
+    """The initializer of every figure worker: :func:`_ready`, whichever task the worker
+    takes first; a failure here only costs the first figure that time."""
+    try:
+        _ready()
+    except Exception:  # the figure's own error then shows where it is drawn
+        pass
+
+
+def _nothing() -> bool:
     return True
 
 
@@ -93,17 +107,38 @@ class FigurePool:
             self.start()
 
     def start(self) -> None:
-        """Start the worker processes (once; they import matplotlib and draw a warm-up figure)."""
+        """Start the worker processes (once; each imports matplotlib and draws a warm-up
+        figure as it starts). They start one after the other, the next once the one before
+        is warm: with two CPUs the study's own process keeps one to itself, instead of
+        sharing both with two workers importing at once (which slowed its start-up and
+        data stage by a third)."""
         if self._started:
             return
         self._started = True
         if self.workers > 0:
             try:
                 self._pool = concurrent.futures.ProcessPoolExecutor(
-                    max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"))
-                self._warm = [self._pool.submit(_ready) for _ in range(self.workers)]
+                    max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
+                    initializer=_warm_worker)
+                first = self._pool.submit(_nothing)   # starts the first worker
             except (OSError, RuntimeError):
                 self._pool = None
+                return
+            if self.workers > 1:
+                threading.Thread(target=self._grow, args=(first,), daemon=True).start()
+
+    def _grow(self, first: concurrent.futures.Future) -> None:
+        """Once the first worker is warm, start the others: a pool starts a process for a
+        task only when no worker is idle, so ``workers`` tasks at once start ``workers - 1``
+        more (each warmed by its initializer)."""
+        try:
+            first.result()
+            pool = self._pool
+            if pool is not None:
+                for _ in range(self.workers):
+                    pool.submit(_nothing)
+        except Exception:  # a broken or closed pool: the figures are drawn here (see submit)
+            pass
 
     def submit(self, drawings: list[_Drawing]) -> _Pending:
         """Start drawing ``drawings``; ``.result()`` gives their PNG bytes in order."""
