@@ -54,3 +54,19 @@ def test_model_equations_are_read_back_from_the_cache_and_a_bad_entry_is_printed
     path.write_text('[["a title"]]', encoding="utf-8")
     assert equations._read(path) is None
     assert equations.model_equations(model) == printed and equations._read(path) == printed
+
+
+def test_a_prefetched_figure_is_taken_when_its_drawing_is_the_same_and_drawn_again_otherwise():
+    values = np.array([0.40, 0.45, 0.5])
+    with FigurePool(workers=1) as pool:
+        pool.prefetch([_Drawing(F.mean_cof_histogram, values)])
+        assert len(pool._prefetched) == 1
+        (same,) = pool.submit([_Drawing(F.mean_cof_histogram, values.copy())]).result()
+        assert pool._prefetched == {}
+        pool.prefetch([_Drawing(F.mean_cof_histogram, values)])
+        values[0] = 0.3   # changed after the prefetch: the figure is drawn again from the new values
+        (changed,) = pool.submit([_Drawing(F.mean_cof_histogram, values)]).result()
+        assert len(pool._prefetched) == 1
+    assert same == F.mean_cof_histogram([0.40, 0.45, 0.5])
+    assert changed == F.mean_cof_histogram([0.3, 0.45, 0.5]) and changed != same
+

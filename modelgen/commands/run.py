@@ -94,7 +94,7 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     from ..data.synth import prefetch_default_procedure
     from ..uq.tasks import warm_worker
     from ..report.pool import FigurePool
-    from ..report.write import summary_json, write_outputs
+    from ..report.write import prefetch_figures, summary_json, write_outputs
     from .. import registry
     from ..runtime.executor import make_executor
     from ..uq.operating import check_declarations
@@ -145,6 +145,7 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
             if data is None:   # the built-in procedure, when not cached: made in a worker meanwhile
                 prefetch_default_procedure(executor.submit)
             executor.warm(warm_worker)
+            prefetch_figures(stages, figure_pool)
             result = run_study(data, column_map, options, executor, stages)
         figure_pool.start()
         with stages.stage("report"):

@@ -16,6 +16,7 @@ import concurrent.futures
 import concurrent.futures.process
 import multiprocessing
 import os
+import pickle
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -38,6 +39,14 @@ class _Drawing:
 
 def _call(drawing: _Drawing) -> bytes:
     return drawing()
+
+
+def _key(drawing: _Drawing) -> bytes | None:
+    """The pickled bytes of a drawing (what a worker receives), or None if it does not pickle."""
+    try:
+        return pickle.dumps(drawing, protocol=pickle.HIGHEST_PROTOCOL)
+    except Exception:  # a lambda, a local function: drawn here by submit's fallback
+        return None
 
 
 def _ready() -> bool:
@@ -103,6 +112,7 @@ class FigurePool:
         self.workers = n if n > 1 or workers is not None else 0
         self._pool = None
         self._started = False
+        self._prefetched: dict[bytes, concurrent.futures.Future] = {}
         if start:
             self.start()
 
@@ -140,6 +150,23 @@ class FigurePool:
         except Exception:  # a broken or closed pool: the figures are drawn here (see submit)
             pass
 
+    def prefetch(self, drawings: list[_Drawing]) -> None:
+        """Start drawing ``drawings`` now, before the report asks for them (while the study
+        computes what the other figures need). :meth:`submit` takes a prefetched figure's
+        result when its drawing is the same (the same function and arguments, compared by
+        their pickled bytes), and draws it again otherwise."""
+        self.start()
+        if self._pool is None:
+            return
+        for drawing in drawings:
+            key = _key(drawing)
+            if key is None or key in self._prefetched:
+                continue
+            try:
+                self._prefetched[key] = self._pool.submit(_call, drawing)
+            except (concurrent.futures.process.BrokenProcessPool, RuntimeError, OSError):
+                return
+
     def submit(self, drawings: list[_Drawing]) -> _Pending:
         """Start drawing ``drawings``; ``.result()`` gives their PNG bytes in order."""
         drawings = list(drawings)
@@ -147,7 +174,8 @@ class FigurePool:
         if self._pool is None:
             return _Pending(drawings, None)
         try:
-            return _Pending(drawings, [self._pool.submit(_call, d) for d in drawings])
+            return _Pending(drawings, [self._prefetched.pop(_key(d), None) or self._pool.submit(_call, d)
+                                       for d in drawings])
         except (concurrent.futures.process.BrokenProcessPool, RuntimeError, OSError):
             return _Pending(drawings, None)
 

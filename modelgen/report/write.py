@@ -152,6 +152,28 @@ def build_figures(result, pool: FigurePool | None = None) -> list[FigureItem]:
     return draw(_figure_items(result), pool)
 
 
+def prefetch_figures(stages, pool: FigurePool) -> None:
+    """Let ``pool`` draw the figures whose inputs are ready as the study goes on, while this
+    process computes the rest: the comparison of the models' max Re curves once the
+    ``stability`` stage has them, the CDFs, parameters and sampling figures once the
+    ``statistics`` stage has their summaries (``stages.published["studies"]``). The report
+    takes a prefetched figure only if its drawing is still the same
+    (:meth:`FigurePool.prefetch`), so the files are those drawn at the end."""
+
+    def comparisons():
+        models = stages.published.get("studies") or {}
+        if len(models) > 1:
+            pool.prefetch([it.png for it in _comparison_items(models, {})])
+
+    def summaries():
+        models = stages.published.get("studies") or {}
+        if models:
+            pool.prefetch([it.png for it in _cdf_items(models) + _parameter_items(models) + _sampling_items(models)])
+
+    stages.after("stability", comparisons)
+    stages.after("statistics", summaries)
+
+
 def _figure_items(result) -> list[FigureItem]:
     """The figures of :func:`build_figures` with a :class:`_Drawing` in place of each PNG."""
     models = result.models

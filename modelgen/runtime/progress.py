@@ -42,11 +42,17 @@ class Stages:
         self.cpu: dict[str, float] = {}
         self._start = time.perf_counter()
         self._after: dict[str, list] = {}
+        self.published: dict = {}
 
     def after(self, name: str, fn) -> None:
         """Call ``fn()`` once, when the stage ``name`` next ends without an error (e.g. start
         work that would compete with that stage for the CPUs)."""
         self._after.setdefault(name, []).append(fn)
+
+    def publish(self, key: str, value) -> None:
+        """Make an intermediate result of the work available under ``published[key]`` (for
+        an :meth:`after` callback that starts work on it early, e.g. drawing figures)."""
+        self.published[key] = value
 
     @property
     def tty(self) -> bool:

@@ -651,6 +651,7 @@ def _run(data, columns, options: StudyOptions, executor: Executor, stages: Stage
                    for n in options.models}
         for n, ms in studies.items():
             ms.source = sources[n]
+        stages.publish("studies", studies)   # figures that need only these are drawn meanwhile
     _require_usable(studies, path)
     with stages.stage("statistics"):
         summaries = {n: _summarise(ms, options, model_block_length(ms, options), design) for n, ms in studies.items()}
