@@ -17,7 +17,8 @@ def _items():
             FigureItem("c.png", "C", "", _Drawing(F.nominal_comparison, {"x": nominal, "y": lower}))]
 
 
-def test_pool_draws_the_same_png_bytes_as_this_process():
+def test_pool_draws_the_same_png_bytes_as_this_process(monkeypatch, tmp_path):
+    monkeypatch.setenv("MODELGEN_CACHE_DIR", str(tmp_path))   # an empty figure cache: drawn by the workers
     here = draw(_items())
     with FigurePool(workers=2) as pool:
         assert pool.workers == 2
@@ -56,17 +57,54 @@ def test_model_equations_are_read_back_from_the_cache_and_a_bad_entry_is_printed
     assert equations.model_equations(model) == printed and equations._read(path) == printed
 
 
-def test_a_prefetched_figure_is_taken_when_its_drawing_is_the_same_and_drawn_again_otherwise():
+def test_a_prefetched_figure_is_taken_when_its_drawing_is_the_same_and_drawn_again_otherwise(monkeypatch, tmp_path):
+    monkeypatch.setenv("MODELGEN_CACHE_DIR", str(tmp_path))
     values = np.array([0.40, 0.45, 0.5])
     with FigurePool(workers=1) as pool:
         pool.prefetch([_Drawing(F.mean_cof_histogram, values)])
         assert len(pool._prefetched) == 1
         (same,) = pool.submit([_Drawing(F.mean_cof_histogram, values.copy())]).result()
         assert pool._prefetched == {}
-        pool.prefetch([_Drawing(F.mean_cof_histogram, values)])
-        values[0] = 0.3   # changed after the prefetch: the figure is drawn again from the new values
-        (changed,) = pool.submit([_Drawing(F.mean_cof_histogram, values)]).result()
+        other = np.array([0.2, 0.45, 0.5])
+        pool.prefetch([_Drawing(F.mean_cof_histogram, other)])
+        other[0] = 0.3   # changed after the prefetch: the figure is drawn again from the new values
+        (changed,) = pool.submit([_Drawing(F.mean_cof_histogram, other)]).result()
         assert len(pool._prefetched) == 1
     assert same == F.mean_cof_histogram([0.40, 0.45, 0.5])
     assert changed == F.mean_cof_histogram([0.3, 0.45, 0.5]) and changed != same
 
+
+
+def test_a_figure_drawn_before_is_read_from_the_figure_cache_and_a_bad_entry_is_drawn_again(monkeypatch, tmp_path):
+    from modelgen.report import figcache
+
+    monkeypatch.setenv("MODELGEN_CACHE_DIR", str(tmp_path))
+    drawing = _Drawing(F.mean_cof_histogram, np.array([0.41, 0.44, 0.52]))
+    name = figcache.key(drawing)
+    assert name == figcache.key(_Drawing(F.mean_cof_histogram, np.array([0.41, 0.44, 0.52])))
+    assert name != figcache.key(_Drawing(F.mean_cof_histogram, np.array([0.41, 0.44, 0.53])))
+    pool = FigurePool(workers=0)
+    assert not figcache.any_cached()
+    (png,) = pool.submit([drawing]).result()
+    assert figcache.any_cached() and figcache.get(name) == png == F.mean_cof_histogram([0.41, 0.44, 0.52])
+    calls = []
+    monkeypatch.setattr(_Drawing, "__call__", lambda self: calls.append(1) or b"")
+    assert pool.submit([drawing]).result() == [png] and calls == []   # read back, not drawn
+    (figcache.folder() / f"{name}.png").write_bytes(b"not a png")
+    monkeypatch.undo()
+    monkeypatch.setenv("MODELGEN_CACHE_DIR", str(tmp_path))
+    assert figcache.get(name) is None
+    assert pool.submit([drawing]).result() == [png] and figcache.get(name) == png
+
+
+def test_a_pool_with_its_figures_cached_starts_no_worker(monkeypatch, tmp_path):
+    from modelgen.report import figcache
+
+    monkeypatch.setenv("MODELGEN_CACHE_DIR", str(tmp_path))
+    drawing = _Drawing(F.mean_cof_histogram, np.array([0.3, 0.35]))
+    figcache.put(figcache.key(drawing), F.mean_cof_histogram([0.3, 0.35]))
+    with FigurePool(workers=2, start=False) as pool:
+        pool.start_unless_cached()
+        pool.prefetch([drawing])
+        assert pool.submit([drawing]).result() == [F.mean_cof_histogram([0.3, 0.35])]
+        assert pool._pool is None

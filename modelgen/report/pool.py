@@ -2,12 +2,15 @@
 
 A figure is a :class:`_Drawing`: a module-level drawing function of :mod:`.figures` (or
 another module) and its plain arguments (arrays, dicts, strings), which pickle. A
-:class:`FigurePool` is started before the study (its workers import matplotlib while the
-study runs on the other core) and draws every figure of the report at once; the PNG
-bytes are the same as drawn in this process (the same code, the same Agg canvas, no
-state shared between figures). Where worker processes cannot be started or die (or a
-drawing does not pickle), the figure is drawn here instead; an error of a drawing
-function itself then propagates as it would in this process.
+:class:`FigurePool` is started while the study runs (its workers import matplotlib on the
+other core), draws figures as soon as their inputs are ready (:meth:`FigurePool.prefetch`)
+and the rest of the report's at once; the PNG bytes are the same as drawn in this process
+(the same code, the same Agg canvas, no state shared between figures). A figure drawn
+before, by the same code from the same arguments, is read from the figure cache
+(:mod:`.figcache`) instead: a warm run of an unchanged study draws none and starts no
+worker. Where worker processes cannot be started or die (or a drawing does not pickle),
+the figure is drawn here instead; an error of a drawing function itself then propagates
+as it would in this process.
 """
 
 from __future__ import annotations
@@ -16,10 +19,11 @@ import concurrent.futures
 import concurrent.futures.process
 import multiprocessing
 import os
-import pickle
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
+
+from . import figcache
 
 
 @dataclass(frozen=True)
@@ -41,12 +45,10 @@ def _call(drawing: _Drawing) -> bytes:
     return drawing()
 
 
-def _key(drawing: _Drawing) -> bytes | None:
-    """The pickled bytes of a drawing (what a worker receives), or None if it does not pickle."""
-    try:
-        return pickle.dumps(drawing, protocol=pickle.HIGHEST_PROTOCOL)
-    except Exception:  # a lambda, a local function: drawn here by submit's fallback
-        return None
+def _done(value) -> concurrent.futures.Future:
+    future: concurrent.futures.Future = concurrent.futures.Future()
+    future.set_result(value)
+    return future
 
 
 def _ready() -> bool:
@@ -79,20 +81,25 @@ def usable_cpus() -> int:
 
 
 class _Pending:
-    """The PNG bytes of submitted drawings, in submission order (:meth:`result`)."""
+    """The PNG bytes of submitted drawings, in submission order (:meth:`result`).
 
-    def __init__(self, drawings: list, futures: list | None):
-        self.drawings, self.futures = drawings, futures
+    ``futures``: one per drawing (None: draw it here); ``keys``: the drawings' cache keys
+    (:mod:`.figcache`), None for those read from the cache (nothing to store)."""
+
+    def __init__(self, drawings: list, futures: list | None, keys: list | None = None):
+        self.drawings = drawings
+        self.futures = futures if futures is not None else [None] * len(drawings)
+        self.keys = keys if keys is not None else [None] * len(drawings)
 
     def result(self) -> list[bytes]:
-        if self.futures is None:
-            return [d() for d in self.drawings]
         out = []
-        for drawing, future in zip(self.drawings, self.futures):
+        for drawing, future, name in zip(self.drawings, self.futures, self.keys):
             try:
-                out.append(future.result())
+                png = future.result() if future is not None else drawing()
             except Exception:  # the worker died, or the drawing did not pickle: draw it here (a
-                out.append(drawing())  # drawing's own error then propagates as it would here)
+                png = drawing()  # drawing's own error then propagates as it would here)
+            figcache.put(name, png)
+            out.append(png)
         return out
 
 
@@ -112,7 +119,7 @@ class FigurePool:
         self.workers = n if n > 1 or workers is not None else 0
         self._pool = None
         self._started = False
-        self._prefetched: dict[bytes, concurrent.futures.Future] = {}
+        self._prefetched: dict[str, concurrent.futures.Future] = {}
         if start:
             self.start()
 
@@ -150,34 +157,53 @@ class FigurePool:
         except Exception:  # a broken or closed pool: the figures are drawn here (see submit)
             pass
 
+    def start_unless_cached(self) -> None:
+        """:meth:`start`, unless the figure cache holds figures already (:mod:`.figcache`): a
+        study run before likely finds its figures there, and the workers then start only
+        for the first figure that is not (:meth:`prefetch`, :meth:`submit`)."""
+        if not figcache.any_cached():
+            self.start()
+
     def prefetch(self, drawings: list[_Drawing]) -> None:
         """Start drawing ``drawings`` now, before the report asks for them (while the study
         computes what the other figures need). :meth:`submit` takes a prefetched figure's
         result when its drawing is the same (the same function and arguments, compared by
-        their pickled bytes), and draws it again otherwise."""
-        self.start()
-        if self._pool is None:
-            return
+        their cache key), and draws it again otherwise. Figures in the cache are not drawn."""
         for drawing in drawings:
-            key = _key(drawing)
-            if key is None or key in self._prefetched:
+            name = figcache.key(drawing)
+            if name is None or name in self._prefetched or figcache.has(name):
                 continue
+            self.start()
+            if self._pool is None:
+                return
             try:
-                self._prefetched[key] = self._pool.submit(_call, drawing)
+                self._prefetched[name] = self._pool.submit(_call, drawing)
             except (concurrent.futures.process.BrokenProcessPool, RuntimeError, OSError):
                 return
 
     def submit(self, drawings: list[_Drawing]) -> _Pending:
-        """Start drawing ``drawings``; ``.result()`` gives their PNG bytes in order."""
+        """Start drawing ``drawings``; ``.result()`` gives their PNG bytes in order (those in
+        the figure cache read from it, the others drawn and stored there)."""
         drawings = list(drawings)
-        self.start()
-        if self._pool is None:
-            return _Pending(drawings, None)
-        try:
-            return _Pending(drawings, [self._prefetched.pop(_key(d), None) or self._pool.submit(_call, d)
-                                       for d in drawings])
-        except (concurrent.futures.process.BrokenProcessPool, RuntimeError, OSError):
-            return _Pending(drawings, None)
+        futures, keys = [], []
+        for drawing in drawings:
+            name = figcache.key(drawing)
+            cached = figcache.get(name)
+            if cached is not None:
+                futures.append(_done(cached))
+                keys.append(None)
+            else:
+                futures.append(self._prefetched.pop(name, None))
+                keys.append(name)
+        if any(f is None for f in futures):
+            self.start()
+        for i, drawing in enumerate(drawings):
+            if futures[i] is None and self._pool is not None:
+                try:
+                    futures[i] = self._pool.submit(_call, drawing)
+                except (concurrent.futures.process.BrokenProcessPool, RuntimeError, OSError):
+                    break   # the rest are drawn here
+        return _Pending(drawings, futures, keys)
 
     def close(self) -> None:
         if self._pool is not None:
