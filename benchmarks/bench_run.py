@@ -11,7 +11,9 @@ time and the main process's CPU time (summary.json ``provenance.timings`` and
 ``cpu_timings``), the whole process's wall time, its CPU time (worker processes included)
 and the peak resident size of its largest process. The load average is printed at the
 start and the end: on a busy machine the wall time measures the other programs too, the
-CPU time much less so.
+CPU time much less so. The runs write bytecode caches, as on a user's machine (the
+environment's PYTHONDONTWRITEBYTECODE is dropped for them): the first cold run writes
+them, so the warm runs measure what a user's second run does.
 
 ``--baseline-python PY``: the same runs with another installation of modelgen (e.g. a
 virtual environment holding the previous implementation), interleaved with the current one
@@ -50,9 +52,17 @@ FIT_TARGET = 5.0
 WORKERS: list = [None]
 
 
+def _env(**extra) -> dict:
+    """The children's environment: this one, with bytecode caches written as on a user's
+    machine (an environment that sets PYTHONDONTWRITEBYTECODE compiles every module from
+    source on every run, 0.15-0.35 s of a warm run), and ``extra``."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    return dict(env, **extra)
+
+
 def run_once(python: str, cache: Path, out: Path, data: Path | None = None) -> dict:
     """One ``modelgen run`` in a child process: wall, CPU (with its workers), peak RSS, summary."""
-    env = dict(os.environ, MODELGEN_CACHE_DIR=str(cache), MPLBACKEND="Agg")
+    env = _env(MODELGEN_CACHE_DIR=str(cache), MPLBACKEND="Agg")
     cmd = [python, "-m", "modelgen", "run", "--out", str(out), "--quiet"]
     if WORKERS[0]:
         cmd += ["--workers", str(WORKERS[0])]
@@ -71,7 +81,7 @@ def run_once(python: str, cache: Path, out: Path, data: Path | None = None) -> d
 
 def fit_once(python: str, cache: Path, out: Path) -> dict:
     """One ``modelgen fit`` of the default procedure (warm cache): wall and CPU (children included)."""
-    env = dict(os.environ, MODELGEN_CACHE_DIR=str(cache))
+    env = _env(MODELGEN_CACHE_DIR=str(cache))
     cmd = [python, "-m", "modelgen", "fit", "--model", "hoffmann_ostermeyer", "--out", str(out), "--quiet"]
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, env=env, cwd=tempfile.gettempdir(), stdout=subprocess.DEVNULL)
@@ -174,7 +184,7 @@ def _cold_runs(parser, args) -> int:
 def _scaled_run(tmp: Path, cache: Path, scale: int) -> dict:
     """--scale K: synthesise K x 461 applications, run once cold (validates, caches), return the warm run."""
     data = tmp / f"procedure-x{scale}.parquet"
-    env = dict(os.environ, MODELGEN_CACHE_DIR=str(cache))
+    env = _env(MODELGEN_CACHE_DIR=str(cache))
     subprocess.run([sys.executable, "-m", "modelgen", "data", "synth", "--out", str(data),
                     "--applications", str(461 * scale), "--artefacts", "none"],
                    env=env, check=True, stdout=subprocess.DEVNULL)
