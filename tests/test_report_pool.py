@@ -108,3 +108,22 @@ def test_a_pool_with_its_figures_cached_starts_no_worker(monkeypatch, tmp_path):
         pool.prefetch([drawing])
         assert pool.submit([drawing]).result() == [F.mean_cof_histogram([0.3, 0.35])]
         assert pool._pool is None
+
+
+def test_a_matplotlibrc_is_part_of_a_figures_cache_key(monkeypatch, tmp_path):
+    from modelgen.report import figcache
+
+    drawing = _Drawing(F.mean_cof_histogram, np.array([0.3, 0.35]))
+    monkeypatch.delenv("MATPLOTLIBRC", raising=False)
+    figcache._versions.cache_clear()
+    plain = figcache.key(drawing)
+    rc = tmp_path / "matplotlibrc"
+    rc.write_text("font.size: 20\n")
+    monkeypatch.setenv("MATPLOTLIBRC", str(rc))
+    figcache._versions.cache_clear()
+    try:
+        assert figcache.key(drawing) != plain
+    finally:
+        monkeypatch.delenv("MATPLOTLIBRC")
+        figcache._versions.cache_clear()
+    assert figcache.key(drawing) == plain

@@ -2,11 +2,12 @@
 draws none.
 
 A figure's PNG bytes are a function of its drawing function, that function's module code,
-its arguments and the versions of matplotlib, Pillow and NumPy that draw and encode it. The
-key of a drawing is the SHA-256 of all of these (the arguments by their pickled bytes, what
-a figure worker receives); a figure is drawn once per key and read back from the cache
-folder afterwards (``figures/<key>.png`` in :func:`modelgen.paths.cache_dir`). An entry that
-is not a PNG file is drawn again; the folder keeps the :data:`MAX_ENTRIES` newest entries.
+its arguments, the versions of matplotlib, Pillow and NumPy that draw and encode it and the
+user's matplotlibrc files. The key of a drawing is the SHA-256 of all of these (the
+arguments by their pickled bytes, what a figure worker receives); a figure is drawn once
+per key and read back from the cache folder afterwards (``figures/<key>.png`` in
+:func:`modelgen.paths.cache_dir`). An entry that is not a PNG file is drawn again; the
+folder keeps the :data:`MAX_ENTRIES` most recently used entries.
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ def folder() -> Path:
 
 @functools.lru_cache(maxsize=1)
 def _versions() -> bytes:
+    """The key's part that is the same for every figure of a process: the versions that draw
+    and encode a figure and the user's matplotlibrc files (they change its defaults)."""
     import importlib.metadata
 
     out = [f"v{VERSION}"]
@@ -42,7 +45,28 @@ def _versions() -> bytes:
             out.append(f"{dist}={importlib.metadata.version(dist)}")
         except importlib.metadata.PackageNotFoundError:
             out.append(f"{dist}=none")
+    for path in _rc_files():
+        try:
+            out.append(f"{path}={hashlib.sha256(path.read_bytes()).hexdigest()}")
+        except OSError:
+            continue
     return ";".join(out).encode()
+
+
+def _rc_files() -> list[Path]:
+    """The matplotlibrc files matplotlib may read (``$MATPLOTLIBRC``, the working folder's,
+    ``$MPLCONFIGDIR``'s, the user's configuration folder's) that exist."""
+    env = os.environ
+    places = [Path(env["MATPLOTLIBRC"]) if env.get("MATPLOTLIBRC") else None, Path("matplotlibrc"),
+              Path(env["MPLCONFIGDIR"]) / "matplotlibrc" if env.get("MPLCONFIGDIR") else None,
+              Path(env.get("XDG_CONFIG_HOME") or Path.home() / ".config") / "matplotlib" / "matplotlibrc"]
+    out = []
+    for p in places:
+        if p is not None and p.is_dir():
+            p = p / "matplotlibrc"
+        if p is not None and p.is_file():
+            out.append(p.resolve())
+    return out
 
 
 @functools.lru_cache(maxsize=32)
