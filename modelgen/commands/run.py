@@ -135,12 +135,15 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     # local fit workers start now (imports; the built-in procedure if the cache lacks it) while this
     # process prepares the models and reads the data, the figure workers once the fits are done (the
     # statistics that follow run in this process); with the fits in this process or on a cluster,
-    # the figure workers start after the data stage and use the other core meanwhile. With figures in
-    # the figure cache they start only for the first figure that is not there.
+    # the figure workers start at once, one after the other, and use the other core meanwhile (on a cold
+    # cache while the models are compiled). With figures in the figure cache they start only for the
+    # first figure that is not there.
     with StagedFolder(out_dir, "run", inputs=inputs) as staging, FigurePool(start=False) as figure_pool:
         with make_executor(workers=workers, scheduler=address, timeout=scheduler_timeout) as executor:
-            stages.after("identification" if executor.kind == "processes" else "data",
-                         figure_pool.start_unless_cached)
+            if executor.kind == "processes":
+                stages.after("identification", figure_pool.start_unless_cached)
+            else:
+                figure_pool.start_unless_cached()
             if data is None:   # the built-in procedure, when not cached: made in a worker meanwhile
                 prefetch_default_procedure(executor.submit)
             executor.warm(warm_worker)
