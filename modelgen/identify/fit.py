@@ -132,10 +132,15 @@ def estimate(app, law, options=None, signals: Signals | None = None) -> Estimato
     flag_bounds(est)
     if est.status_ == "ok" and admissible.declared(prepared.law):
         est = _require_admissible(est, app, prepared, opts, signals)
-    if est.status_ in ("ok", "inadmissible") and est.trace_ is not None:
-        raw = {name: signals.raw(column) for name, column in prepared.outputs.items()}
-        est.diagnostics_.update(adequacy.statistics(est.trace_, raw, signals.time))
+    _adequacy(est, prepared, signals)
     return est
+
+
+def _adequacy(est: Estimator, law: PreparedLaw, signals: Signals) -> None:
+    """The adequacy statistics of the fitted law's simulated trace (:mod:`.adequacy`)."""
+    if est.status_ in ("ok", "inadmissible") and est.trace_ is not None:
+        raw = {name: signals.raw(column) for name, column in law.outputs.items()}
+        est.diagnostics_.update(adequacy.statistics(est.trace_, raw, signals.time))
 
 
 def _operating_inputs(law: PreparedLaw, signals: Signals) -> dict:
@@ -318,6 +323,29 @@ def _chunk(task: tuple) -> list[dict]:
     return fit_applications(apps, laws, options, finish)
 
 
+def _estimator(model: str, est: Estimator) -> Estimator:
+    return est
+
+
+def _joint(task: tuple) -> list[ApplicationFit]:
+    """One law with shared parameters over all applications (one task: the joint pass needs
+    every application's fitted estimator, whose residual functions stay in the process that
+    built them): the per-application pass, then the joint fit from its solutions
+    (:func:`fit_shared`) -> one record per application."""
+    from ..runtime.blas import blas_threads
+
+    name, law, apps, options = task
+    with blas_threads(1):
+        ests = [row[name] for row in _fit_each(apps, {name: law}, options, _estimator)]
+        fit_shared(law, ests)
+        for est in ests:
+            if "shared" in est.diagnostics_ and est.status_ == "ok":
+                est.diagnostics_.pop("at_bound", None)
+                flag_bounds(est)
+                _adequacy(est, law, est.signals_)
+        return [est.result() for est in ests]
+
+
 def fit_procedure(procedure, law, executor=None, options=None, chunk_size: int = 16, finish=None,
                   progress=None):
     """Fit every application of a ``Procedure`` (or a list of applications), in id order.
@@ -327,40 +355,69 @@ def fit_procedure(procedure, law, executor=None, options=None, chunk_size: int =
     ``executor``: anything with ``map(fn, items)`` returning results in order
     (:mod:`modelgen.runtime.executor`); ``None`` runs in this process. Tasks are chunks of
     ``chunk_size`` consecutive applications; the prepared laws travel with each task.
-    Parameters a law declares ``shared`` are then fitted jointly (:func:`fit_shared`).
+    A law that declares parameters ``shared`` is one task over all applications: its
+    per-application pass, then the joint fit of the shared parameters started from that
+    pass's solutions (:func:`fit_shared`), where its estimators are.
     """
     single = not isinstance(law, dict)
     laws = {"law": prepare(law)} if single else {k: prepare(v) for k, v in law.items()}
     opts = FitOptions.coerce(options)
     for prepared in laws.values():
         choose_strategy(prepared, opts)   # a strategy a law cannot meet: one line, before any work
-    apps = procedure.applications() if hasattr(procedure, "applications") else procedure
-    if executor is None:
-        rows = fit_applications(apps, laws, opts, finish)
-    else:
-        from ..runtime.executor import chunks
-
-        tasks = [(laws, part, opts, finish) for part in chunks(list(apps), chunk_size)]
-        kwargs = {"progress": progress} if progress is not None else {}
-        rows = [row for part in executor.map(_chunk, tasks, **kwargs) for row in part]
-    if any(law_.shared for law_ in laws.values()):
-        if finish is not None:
-            raise UserError("shared parameters are fitted after the per-application pass; "
-                            "this driver call cannot refit them (no record hook)")
-        apps = procedure.applications() if hasattr(procedure, "applications") else procedure
-        rows = _with_shared(apps, laws, rows, opts)
+    if finish is not None and any(v.shared for v in laws.values()):
+        raise UserError("shared parameters are fitted after the per-application pass; "
+                        "this driver call cannot refit them (no record hook)")
+    apps = list(procedure.applications() if hasattr(procedure, "applications") else procedure)
+    each = {k: v for k, v in laws.items() if not v.shared}
+    rows = _fit_chunks(apps, each, opts, finish, executor, chunk_size, progress) if each else [{} for _ in apps]
+    if len(each) < len(laws):
+        rows = _fit_joint(apps, laws, rows, opts, executor, -(-len(apps) // chunk_size) if not each else 0,
+                          progress)
     return [row["law"] for row in rows] if single else rows
 
 
-def _with_shared(apps, laws: dict, rows: list[dict], options: FitOptions) -> list[dict]:
-    apps = list(apps)
-    for name, law in laws.items():
-        if law.shared:
-            strategy = STRATEGIES[choose_strategy(law, options)]
-            fits = fit_shared(apps, law, [row[name] for row in rows], options, strategy)
-            for row, fit in zip(rows, fits):
-                row[name] = fit
-    return rows
+def _fit_joint(apps, laws: dict, rows: list[dict], opts: FitOptions, executor, chunks: int, progress) -> list[dict]:
+    """The laws with shared parameters, one task each (:func:`_joint`), added to the rows of
+    the others in the order of ``laws``; ``chunks``: what the tasks together advance the
+    progress by (the bar counts chunks of applications)."""
+    joint = [name for name, law in laws.items() if law.shared]
+    tasks = [(name, laws[name], apps, opts) for name in joint]
+    results = _map(executor, _joint, tasks, _weighted(progress, chunks, len(tasks)))
+    for name, fits in zip(joint, results):
+        for row, fit in zip(rows, fits):
+            row[name] = fit
+    return [{name: row[name] for name in laws} for row in rows]
+
+
+def _fit_chunks(apps, laws: dict, opts: FitOptions, finish, executor, chunk_size: int, progress) -> list[dict]:
+    """The per-application pass of ``laws`` in chunks over ``executor`` (None: here)."""
+    if executor is None:
+        return fit_applications(apps, laws, opts, finish)
+    from ..runtime.executor import chunks
+
+    tasks = [(laws, part, opts, finish) for part in chunks(list(apps), chunk_size)]
+    kwargs = {"progress": progress} if progress is not None else {}
+    return [row for part in executor.map(_chunk, tasks, **kwargs) for row in part]
+
+
+def _map(executor, fn, tasks: list, progress) -> list:
+    if executor is None:
+        return [fn(task) for task in tasks]
+    kwargs = {"progress": progress} if progress is not None else {}
+    return executor.map(fn, tasks, **kwargs)
+
+
+def _weighted(progress, total: int, n_tasks: int):
+    """``progress`` advanced by ``total`` over ``n_tasks`` results (None: no progress)."""
+    if progress is None or not total:
+        return None
+    done = [0]
+
+    def advance(n: int) -> None:
+        step = total * (done[0] + n) // n_tasks - total * done[0] // n_tasks
+        done[0] += n
+        progress(step)
+    return advance
 
 
 def parameter_rows(fits: list[ApplicationFit]) -> list[dict]:

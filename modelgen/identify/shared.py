@@ -10,8 +10,9 @@ least-squares problem over all usable applications
 is solved by the one Levenberg–Marquardt loop of :mod:`.gauss_newton`, its damped step
 taken with the block-arrow structure eliminated by the Schur complement: per application
 the local normal equations are factorised, the shared step solves the reduced system, the
-local steps follow. Start: the median of the
-per-application estimates. The covariance of the shared parameters is the sandwich of
+local steps follow. Start: each application's solution of the per-application pass
+(local parameters, free initial states) with the shared entries at their median — the
+estimators of that pass are reused, nothing is refitted. The covariance of the shared parameters is the sandwich of
 :mod:`.covariance` with the local unknowns profiled out (:func:`shared_covariance`). Every application reports the
 shared values (column ``shared`` in the diagnostics); applications that were not usable
 in the per-application pass keep their status.
@@ -22,34 +23,39 @@ from __future__ import annotations
 import numpy as np
 
 from . import gauss_newton
+from .base import flag_bounds
 from .covariance import long_run, scores
-from .base import Signals, flag_bounds
 
 
-def fit_shared(apps, law, fits, options, strategy, max_iter: int = 20) -> list:
-    """Joint fit of ``law.shared`` over ``apps`` given the per-application ``fits``; returns new fits.
+def fit_shared(law, ests: list, max_iter: int = 20) -> None:
+    """Joint fit of ``law.shared`` over the applications' fitted estimators ``ests`` (the
+    per-application pass, one per application, in place): the joint pass starts from each
+    usable application's own solution (its local unknowns, free initial states included)
+    with the shared entries at their median, and writes its result into those estimators.
 
-    ``strategy``: the estimator class of the per-application pass (the driver's choice,
-    :func:`modelgen.identify.fit.choose_strategy`); each usable application is refitted by it.
-    """
-    usable = [i for i, f in enumerate(fits) if f.status == "ok" and getattr(apps[i], "status", "ok") == "ok"]
+    The estimators hold the residual functions of the applications, which are not
+    picklable: the joint pass runs in the process that fitted them (the driver,
+    :func:`modelgen.identify.fit.fit_procedure`, fits a law with shared parameters in one
+    task)."""
+    usable = {i: e for i, e in enumerate(ests) if e.status_ == "ok"}
     if not usable:
-        return fits
-    ests = {i: strategy(law, options).fit(apps[i], Signals(apps[i])) for i in usable}
+        return
     if law.coefficient in law.shared and not law.inputs and not law.states:
-        return _shared_constant(fits, {i: e for i, e in ests.items() if e.status_ == "ok"}, law)
-    ests = {i: e for i, e in ests.items() if e.status_ == "ok" and hasattr(e, "transform_")}
-    if not ests:
-        return fits
-    names = ests[next(iter(ests))].transform_.names
+        _shared_constant(usable, law)
+        return
+    usable = {i: e for i, e in usable.items() if getattr(e, "solution_", None) is not None
+              and hasattr(e, "transform_")}
+    if not usable:
+        return
+    names = usable[next(iter(usable))].transform_.names
     shared_idx = [names.index(p) for p in law.shared]
-    thetas = {i: e.solution_.theta.copy() for i, e in ests.items()}
-    shared = np.median(np.array([thetas[i][shared_idx] for i in ests]), axis=0)
-    for i in ests:
+    thetas = {i: e.solution_.theta.copy() for i, e in usable.items()}
+    shared = np.median(np.array([thetas[i][shared_idx] for i in usable]), axis=0)
+    for i in usable:
         thetas[i][shared_idx] = shared
 
-    thetas, parts = _JointProblem(ests, shared_idx, thetas).solve(shared, max_iter)
-    return _records(fits, ests, thetas, parts, shared_idx, law)
+    thetas, parts = _JointProblem(usable, shared_idx, thetas).solve(shared, max_iter)
+    _records(usable, thetas, parts, shared_idx, law)
 
 
 class _JointProblem:
@@ -133,7 +139,7 @@ def _schur_step(parts, shared_idx, lam) -> dict:
     return steps
 
 
-def shared_covariance(parts: dict, shared_idx: list, time_index: dict) -> np.ndarray:
+def shared_covariance(ests: dict, parts: dict, shared_idx: list, rcond: float = 1e-9) -> np.ndarray:
     """Covariance (k, k) of the shared unknowns at the joint solution: the sandwich of
     :mod:`.covariance` with the local unknowns profiled out.
 
@@ -150,16 +156,17 @@ def shared_covariance(parts: dict, shared_idx: list, time_index: dict) -> np.nda
         Jl = J[:, others]
         Jt = Js - Jl @ (np.linalg.pinv(Jl.T @ Jl) @ (Jl.T @ Js))
         bread += Jt.T @ Jt
-        meat += long_run(scores(Jt, r, time_index[i]))[0]
+        meat += long_run(scores(Jt, r, ests[i]._time_index(r)))[0]
         m += r.size
         n_unknowns += len(others)
     inv = np.linalg.pinv(bread)
     return inv @ meat @ inv * (m / max(m - n_unknowns, 1))
 
 
-def _records(fits, ests, thetas, parts, shared_idx, law):
-    out = list(fits)
-    cov_shared = shared_covariance(parts, shared_idx, {i: ests[i]._time_index(parts[i][0]) for i in ests})
+def _records(ests, thetas, parts, shared_idx, law) -> None:
+    """The joint solution written into each application's estimator (parameters, bands,
+    diagnostics ``shared`` and ``se_shared_<p>``)."""
+    cov_shared = shared_covariance(ests, parts, shared_idx, ests[next(iter(ests))].options.rcond)
     for i, est in ests.items():
         theta = thetas[i]
         est.solution_ = gauss_newton.Solution(theta, *parts[i], 0.5 * float(parts[i][0] @ parts[i][0]), 0, True,
@@ -177,28 +184,23 @@ def _records(fits, ests, thetas, parts, shared_idx, law):
         est.diagnostics_["shared"] = ", ".join(law.shared)
         for j, name in enumerate(law.shared):
             est.diagnostics_[f"se_shared_{name}"] = float(np.sqrt(abs(cov_shared[j, j])) * abs(factor[j]))
-        out[i] = est.result()
-    return out
 
 
-def _shared_constant(fits, ests, law) -> list:
+def _shared_constant(ests: dict, law) -> None:
     """A bare-parameter coefficient (Coulomb) shared by the procedure: the least-squares value
     over every observed sample of the usable applications (their means weighted by their
     sample counts), clipped into the bounds; its standard error is the spread of the
     application means over the root of their number (applications as replicates)."""
     from .least_squares import ConstantRefit, constant_estimate
 
-    if not ests:
-        return fits
     name = law.coefficient
     means = np.array([e.coefficient_stats_["mu_mean"] for e in ests.values()])
     counts = np.array([e.diagnostics_.get("n_samples", 1) - e.diagnostics_.get("n_missing", 0)
                        for e in ests.values()], dtype=np.float64)
     value = constant_estimate(law, float(np.average(means, weights=np.maximum(counts, 1.0))))
     se = float(np.std(means, ddof=1) / np.sqrt(means.size)) if means.size > 1 else float("nan")
-    out = list(fits)
     index = law.params.index(name)
-    for i, est in ests.items():
+    for est in ests.values():
         stats = est.coefficient_stats_
         est.params_ = {**est.params_, name: value}
         output = next(iter(est.bands_), law.bands[0] if law.bands else name)
@@ -207,6 +209,5 @@ def _shared_constant(fits, ests, law) -> list:
         est._refitter = ConstantRefit(index, len(law.params), value, value, value, band, fixed=True)
         est.diagnostics_["shared"] = name
         est.diagnostics_[f"se_shared_{name}"] = se
+        est.diagnostics_.pop("at_bound", None)
         flag_bounds(est)
-        out[i] = est.result()
-    return out
