@@ -8,6 +8,7 @@ import pytest
 
 from lawdata import law_procedure
 from modelgen import load_model
+from modelgen.identify import gauss_newton
 from modelgen.identify.fit import fit_procedure, prepare
 from modelgen.identify.least_squares import OutputError
 from modelgen.runtime.executor import ProcessExecutor
@@ -61,3 +62,36 @@ def test_a_law_without_shared_parameters_beside_one_with_them_is_fitted_as_alone
         assert a.params == row["free"].params and a.diagnostics == row["free"].diagnostics
         assert np.array_equal(a.covariance, row["free"].covariance)
     assert len({row["shared"].params["D_c"] for row in both if row["shared"].status == "ok"}) == 1
+
+
+def test_one_application_shared_covariance_is_the_marginal_of_its_own(procedure):
+    """With one application, profiling the local unknowns out of the sandwich is taking the
+    shared parameter's entry of that application's covariance: one covariance function (the
+    noise meat of output error, per output), not a second basis."""
+    from modelgen.identify.base import Signals
+    from modelgen.identify.covariance import sandwich
+    from modelgen.identify.shared import shared_covariance
+
+    free, _, apps, _ = procedure
+    est = OutputError(free, None).fit(apps[0], Signals(apps[0]))
+    assert est.status_ == "ok"
+    r, J = est.solution_.r, est.solution_.J
+    noise = est._noise_layout(r)
+    own = gauss_newton.covariance(J, r, est.options.rcond, time_index=est._time_index(r), noise=noise)[0]
+    for name in ("D_c", "a"):
+        idx = est.transform_.names.index(name)
+        profiled = shared_covariance({0: est}, {0: (r, J)}, [idx], est.options.rcond)
+        assert profiled.shape == (1, 1)
+        assert abs(profiled[0, 0] / own[idx, idx] - 1) < 1e-8, name
+    # the block meat over one block is the single-block meat; over two halves it is their sum
+    whole = sandwich(J, r, noise=noise)[0]
+    one = sandwich(J, r, blocks=[{"rows": slice(0, r.size), "noise": noise}])[0]
+    assert np.allclose(one, whole, rtol=1e-12, atol=0)
+    p = len(free.outputs)
+    half = (r.size // p // 2) * p
+    valid = noise["valid"]
+    halves = [{"rows": slice(0, half), "noise": {"outputs": p, "valid": valid[:half // p]}},
+              {"rows": slice(half, r.size), "noise": {"outputs": p, "valid": valid[half // p:]}}]
+    split = sandwich(J, r, blocks=halves)[0]
+    assert not np.allclose(split, whole, rtol=1e-6)          # two noise estimates, not one
+    assert np.all(np.abs(np.log(np.diag(split) / np.diag(whole))) < 0.5)

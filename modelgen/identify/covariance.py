@@ -280,7 +280,37 @@ def noise_meat(J: np.ndarray, r: np.ndarray, outputs: int, valid=None, lags=None
     return S, L
 
 
-def sandwich(J: np.ndarray, r: np.ndarray, time_index=None, rcond: float = 1e-9, meat=None, noise=None):
+def _meat(Jn: np.ndarray, r: np.ndarray, U: np.ndarray, time_index, noise, n_local: int):
+    """The score covariance of one block of independent rows (k, k), its bandwidth and its
+    number of scores: from the noise of each output (``noise``, :func:`noise_meat`) or the
+    Newey–West estimate of the HC2-corrected scores. ``U`` (m, g): the left singular
+    vectors of the well-conditioned directions (the leverages); ``n_local``: unknowns of
+    the block beyond the columns of ``Jn`` (profiled out of them) for the degrees of freedom."""
+    if noise is not None:
+        S, L = noise_meat(Jn, r, noise["outputs"], noise.get("valid"), n_params=U.shape[1] + n_local)
+        return S, L, int(r.size // noise["outputs"])
+    # HC2: residuals divided by sqrt(1 - leverage), so unknowns fixed by few samples
+    # (an initial state, a short transient) are not understated
+    leverage = np.sum(U ** 2, axis=1)
+    g = scores(Jn, r / np.sqrt(np.clip(1.0 - leverage, 1e-3, None)), time_index)
+    S, L = long_run(g)
+    return S, L, int(g.shape[0])
+
+
+def _block_meat(Jn: np.ndarray, r: np.ndarray, U: np.ndarray, blocks):
+    """The sum of :func:`_meat` over independent row blocks (the applications of a joint fit),
+    each ``{"rows": slice, "time_index", "noise", "n_local"}``; the largest bandwidth and the
+    total number of scores."""
+    S, L, n = np.zeros((Jn.shape[1], Jn.shape[1])), 0.0, 0
+    for b in blocks:
+        rows = b["rows"]
+        S_b, L_b, n_b = _meat(Jn[rows], r[rows], U[rows], b.get("time_index"), b.get("noise"), b.get("n_local", 0))
+        S, L, n = S + S_b, max(L, L_b), n + n_b
+    return S, L, n
+
+
+def sandwich(J: np.ndarray, r: np.ndarray, time_index=None, rcond: float = 1e-9, meat=None, noise=None,
+             blocks=None):
     """Covariance of the unknowns at a least-squares solution.
 
     J (m, k), r (m,); ``time_index`` (m,) the sample each row belongs to (rows of one sample,
@@ -293,6 +323,12 @@ def sandwich(J: np.ndarray, r: np.ndarray, time_index=None, rcond: float = 1e-9,
     ``(cov (k, k), condition, degenerate, info)``: ``degenerate`` the set of column
     indices loading on directions with singular value < rcond * largest;
     ``info`` {"bandwidth", "n_scores"}.
+
+    ``blocks``: rows that fall into independent blocks, each with its own noise (the
+    applications of the joint fit of shared parameters, :mod:`.shared`): a list of
+    ``{"rows": slice, "time_index": (rows,) or None, "noise": layout or None, "n_local":
+    unknowns of the block profiled out of J}``; the meat is the sum of the blocks' meats,
+    each the one its rows would have alone (``noise`` or Newey–West).
     """
     J = np.asarray(J, dtype=np.float64)
     r = np.asarray(r, dtype=np.float64)
@@ -305,18 +341,12 @@ def sandwich(J: np.ndarray, r: np.ndarray, time_index=None, rcond: float = 1e-9,
     degenerate = set()
     for i in np.nonzero(~good)[0]:
         degenerate |= set(np.nonzero(np.abs(Vt[i]) > 0.1)[0].tolist())
-    if meat is None and noise is not None:
-        S, L = noise_meat(Jn, r, noise["outputs"], noise.get("valid"), n_params=int(np.count_nonzero(good)))
-        n_scores = int(r.size // noise["outputs"])
-    elif meat is None:
-        # HC2: residuals divided by sqrt(1 - leverage), so unknowns fixed by few samples
-        # (an initial state, a short transient) are not understated
-        leverage = np.sum(U[:, good] ** 2, axis=1)
-        g = scores(Jn, r / np.sqrt(np.clip(1.0 - leverage, 1e-3, None)), time_index)
-        S, L = long_run(g)
-        n_scores = int(g.shape[0])
-    else:
+    if meat is not None:
         S, L, n_scores = np.asarray(meat, dtype=np.float64) / norms[:, None] / norms[None, :], float("nan"), 0
+    elif blocks is not None:
+        S, L, n_scores = _block_meat(Jn, r, U[:, good], blocks)
+    else:
+        S, L, n_scores = _meat(Jn, r, U[:, good], time_index, noise, 0)
     V = Vt[good]
     Hinv = (V.T / s[good] ** 2) @ V
     cov = Hinv @ S @ Hinv

@@ -12,10 +12,12 @@ taken with the block-arrow structure eliminated by the Schur complement: per app
 the local normal equations are factorised, the shared step solves the reduced system, the
 local steps follow. Start: each application's solution of the per-application pass
 (local parameters, free initial states) with the shared entries at their median — the
-estimators of that pass are reused, nothing is refitted. The covariance of the shared parameters is the sandwich of
-:mod:`.covariance` with the local unknowns profiled out (:func:`shared_covariance`). Every application reports the
-shared values (column ``shared`` in the diagnostics); applications that were not usable
-in the per-application pass keep their status.
+estimators of that pass are reused, nothing is refitted. The covariance of the shared
+parameters is the sandwich of :mod:`.covariance` — the one of every per-application fit,
+from the noise of each application's own outputs — with the local unknowns profiled out
+(:func:`shared_covariance`). Every application reports the shared values (column
+``shared`` in the diagnostics); applications that were not usable in the
+per-application pass keep their status.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import numpy as np
 
 from . import gauss_newton
 from .base import flag_bounds
-from .covariance import long_run, scores
+from .covariance import sandwich
 
 
 def fit_shared(law, ests: list, max_iter: int = 20) -> None:
@@ -141,26 +143,28 @@ def _schur_step(parts, shared_idx, lam) -> dict:
 
 def shared_covariance(ests: dict, parts: dict, shared_idx: list, rcond: float = 1e-9) -> np.ndarray:
     """Covariance (k, k) of the shared unknowns at the joint solution: the sandwich of
-    :mod:`.covariance` with the local unknowns profiled out.
+    :func:`.covariance.sandwich` — the one of every per-application fit — with the local
+    unknowns profiled out.
 
     ``parts``: application -> (r (m_i,), J (m_i, n_i)) at the solution; per application the
-    shared columns are projected off the local ones, ``J̃ = J_s − J_l (J_lᵀJ_l)⁺ J_lᵀ J_s``;
-    the bread is ``Σ J̃ᵀJ̃``, the meat the sum over the (independent) applications of the
-    Newey–West long-run covariance of each one's scores ``J̃ᵀ r`` per sample."""
-    k = len(shared_idx)
-    bread, meat = np.zeros((k, k)), np.zeros((k, k))
-    m, n_unknowns = 0, k
+    shared columns are projected off the local ones, ``J̃ = J_s − J_l (J_lᵀJ_l)⁺ J_lᵀ J_s``,
+    and the rows of all applications stacked: the bread is ``Σ J̃ᵀJ̃``, the meat the sum over
+    the (independent) applications of the covariance of each one's score ``J̃ᵀ e`` from the
+    noise of its own outputs (``ests[i]._noise_layout``: output error, a robust level per
+    output, white or VAR(1)-prewhitened) or, without a noise layout, the Newey–West
+    estimate of its scores, each with the degrees of freedom its local unknowns take."""
+    rows, residuals, blocks, pos = [], [], [], 0
     for i, (r, J) in parts.items():
         Js = J[:, shared_idx]
         others = [c for c in range(J.shape[1]) if c not in shared_idx]
         Jl = J[:, others]
-        Jt = Js - Jl @ (np.linalg.pinv(Jl.T @ Jl) @ (Jl.T @ Js))
-        bread += Jt.T @ Jt
-        meat += long_run(scores(Jt, r, ests[i]._time_index(r)))[0]
-        m += r.size
-        n_unknowns += len(others)
-    inv = np.linalg.pinv(bread)
-    return inv @ meat @ inv * (m / max(m - n_unknowns, 1))
+        rows.append(Js - Jl @ (np.linalg.pinv(Jl.T @ Jl) @ (Jl.T @ Js)))
+        residuals.append(r)
+        blocks.append({"rows": slice(pos, pos + r.size), "time_index": ests[i]._time_index(r),
+                       "noise": ests[i]._noise_layout(r), "n_local": len(others)})
+        pos += r.size
+    cov, _, _, _ = sandwich(np.vstack(rows), np.concatenate(residuals), rcond=rcond, blocks=blocks)
+    return cov
 
 
 def _records(ests, thetas, parts, shared_idx, law) -> None:
