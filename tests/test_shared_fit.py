@@ -46,8 +46,10 @@ def test_the_joint_pass_starts_from_the_first_pass_without_refitting(procedure, 
 def test_over_an_executor_the_joint_fit_is_the_same(procedure):
     _, law, apps, _ = procedure
     here = fit_procedure(apps, law)
+    advanced = []
     with ProcessExecutor(2) as executor:
-        there = fit_procedure(apps, law, executor=executor, chunk_size=1)
+        there = fit_procedure(apps, law, executor=executor, chunk_size=1, progress=advanced.append)
+    assert sum(advanced) == len(apps)          # one task, counted as the chunks it stands for
     for a, b in zip(here, there):
         assert a.status == b.status and a.params == b.params
         assert a.diagnostics["se_shared_D_c"] == b.diagnostics["se_shared_D_c"]
