@@ -367,8 +367,10 @@ def fit_procedure(procedure, law, executor=None, options=None, chunk_size: int =
     if finish is not None and any(v.shared for v in laws.values()):
         raise UserError("shared parameters are fitted after the per-application pass; "
                         "this driver call cannot refit them (no record hook)")
-    apps = list(procedure.applications() if hasattr(procedure, "applications") else procedure)
+    apps = procedure.applications() if hasattr(procedure, "applications") else procedure
     each = {k: v for k, v in laws.items() if not v.shared}
+    if len(each) < len(laws):
+        apps = list(apps)          # read twice: by the chunks and by the joint tasks
     rows = _fit_chunks(apps, each, opts, finish, executor, chunk_size, progress) if each else [{} for _ in apps]
     if len(each) < len(laws):
         rows = _fit_joint(apps, laws, rows, opts, executor, -(-len(apps) // chunk_size) if not each else 0,
