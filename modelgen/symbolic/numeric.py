@@ -16,9 +16,11 @@ def vector_function(exprs, args):
 
     ``args``: the symbols, in the order of ``columns`` (a sequence of (n,) arrays or
     scalars); common subexpressions are shared; a value that is complex only by round-off
-    is taken as real; floating-point warnings are silenced (NaN/inf flow through).
+    is taken as real; floating-point warnings are silenced (NaN/inf flow through). A
+    ``DiracDelta`` (the derivative of ``sign()``, or of ``abs()`` twice) is zero wherever it
+    is defined, as in the generated code (``codegen/backends``).
     """
-    exprs = list(exprs)
+    exprs = [_without_delta(expr) for expr in exprs]
     if not exprs:
         return lambda columns, n: np.empty((0, n))
     fn = sp.lambdify(args, exprs, modules="numpy", cse=True)
@@ -32,3 +34,10 @@ def vector_function(exprs, args):
         return out
 
     return call
+
+
+def _without_delta(expr):
+    expr = sp.sympify(expr)
+    if not expr.has(sp.DiracDelta):
+        return expr
+    return expr.replace(lambda node: isinstance(node, sp.DiracDelta), lambda node: sp.S.Zero)
