@@ -769,17 +769,34 @@ def _low_degree_roots(pending, remaining, to_eq):
     poly = _polynomial(pending[0], u)
     if poly is None or poly.degree() < 1:
         return [], [], ""
+    expr, back = _opaque_atoms(poly.as_expr(), u)
     try:
-        factors = [f for f, _ in sp.factor_list(poly.as_expr(), u)[1] if f.has(u)]
+        factors = [f for f, _ in sp.factor_list(expr, u)[1] if f.has(u)]
         degrees = [sp.Poly(f, u).degree() for f in factors]
         if not factors or max(degrees) > 2:
             return [], [], ""
-        pairs = [(f, root) for f in factors for root in sp.solve(f, u)]
+        pairs = [(f.xreplace(back), root.xreplace(back)) for f in factors for root in sp.solve(f, u)]
     except (TypeError, ValueError, NotImplementedError, sp.PolynomialError):
         return [], [], ""
     note = (f"the steady state reduces to a polynomial of degree {max(degrees)} in {to_eq.get(u, u)}; the other "
             "unknowns follow from it")
     return [(u, root) for _, root in pairs], [f for f, _ in pairs], note
+
+
+def _opaque_atoms(expr, u):
+    """``expr`` with every function of the parameters (``tanh(v_belt/v0)``, ``sqrt(k)``) as a
+    plain symbol, and the map back.
+
+    A polynomial whose coefficients hold such a function has sympy's expression domain, in
+    which the quadratic formula runs a full ``simplify`` on its discriminant (minutes for a
+    15-term quadratic); over plain symbols it factors it instead (milliseconds).
+    """
+    atoms = [a for a in expr.atoms(sp.Function, sp.Pow)
+             if not a.has(u) and (isinstance(a, sp.Function) or not a.exp.is_Integer)]
+    if not atoms:
+        return expr, {}
+    forward = {a: sp.Dummy(positive=bool(a.is_positive)) for a in atoms}
+    return expr.xreplace(forward), {v: k for k, v in forward.items()}
 
 
 def _check_determined(pending, keys, remaining, to_eq, unknown_keys) -> None:
