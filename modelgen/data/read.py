@@ -492,6 +492,9 @@ def _check_units(path: Path, header: list[str], units: list[str], mapping: dict[
         if column not in header or header.index(column) >= len(units):
             continue
         unit = units[header.index(column)]
+        if "\ufffd" in unit:
+            raise DataFileError(f"the units row (line 2) is not UTF-8 text (column {column!r}: {unit!r}, e.g. a "
+                                "degree sign in Latin-1); save the CSV as UTF-8", source=str(path))
         key = re.sub(r"[\[\]()\s]", "", unit).lower()
         if key not in {u.replace(" ", "") for u in CSV_UNITS[name]}:
             raise DataFileError(f"column {column!r} is in {unit!r} by the units row (line 2); the reader expects "

@@ -304,7 +304,8 @@ def _dt(app) -> float:
     rate = getattr(app, "rate_hz", None)
     if rate and np.isfinite(rate) and rate > 0:
         return 1.0 / float(rate)
-    return float(np.median(np.diff(np.asarray(app.time, dtype=np.float64))))
+    steps = np.diff(np.asarray(app.time, dtype=np.float64))
+    return float(np.median(steps)) if steps.size else float("nan")   # one sample: no step (a failed application)
 
 
 def downsample(n: int, points: int) -> np.ndarray:

@@ -1,0 +1,86 @@
+"""Measurement files as lab software exports them, written from docs/data.md alone.
+
+The same samples in another dialect (semicolons, decimal commas, a byte-order mark,
+CRLF line ends, a units row, another column order) must give the very same fit as the
+Parquet file; what the reader cannot read is one line naming the file, exit status 2.
+"""
+
+import warnings
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from modelgen.cli import main
+
+COLUMNS = ["time", "application", "mu", "temperature", "normal_force", "velocity"]
+
+
+@pytest.fixture(scope="module")
+def procedure(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("exports")
+    path = folder / "rig.parquet"
+    assert main(["data", "synth", "--out", str(path), "--applications", "3", "--seed", "4",
+                 "--duration", "15"]) == 0
+    return path, pd.read_parquet(path)
+
+
+def _csv(path, frame, sep=";", decimal=",", units=None, encoding="utf-8", bom=False, crlf=False):
+    lines = [sep.join(frame.columns)] + ([sep.join(units)] if units else [])
+    for row in frame.itertuples(index=False):
+        fields = ["" if isinstance(v, float) and np.isnan(v) else repr(v) if isinstance(v, float) else str(v)
+                  for v in row]
+        lines.append(sep.join(f.replace(".", decimal) for f in fields))
+    data = (("\r\n" if crlf else "\n").join(lines) + "\n").encode(encoding)
+    path.write_bytes((b"\xef\xbb\xbf" if bom else b"") + data)
+    return path
+
+
+def _fit(data, out):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        status = main(["fit", "--data", str(data), "--out", str(out), "--quiet"])
+    return status, [w for w in caught if issubclass(w.category, RuntimeWarning)]
+
+
+def test_semicolon_decimal_comma_bom_crlf_units_row_reordered_is_the_parquet_fit(procedure, tmp_path, capsys):
+    path, frame = procedure
+    assert _fit(path, tmp_path / "ref")[0] == 0
+    order = ["velocity", "mu", "application", "normal_force", "time", "temperature"]
+    units = {"time": "[s]", "application": "[-]", "mu": "[-]", "temperature": "[°C]", "normal_force": "[N]",
+             "velocity": "[m/s]"}
+    export = _csv(tmp_path / "export.csv", frame[order], units=[units[c] for c in order], bom=True, crlf=True)
+    assert _fit(export, tmp_path / "csv")[0] == 0
+    ref = pd.read_csv(tmp_path / "ref" / "parameters.csv")
+    got = pd.read_csv(tmp_path / "csv" / "parameters.csv")
+    assert list(got["status"]) == list(ref["status"])
+    for name in ("alpha", "beta", "gamma", "delta", "epsilon", "T0", "se_alpha", "se_T0"):
+        np.testing.assert_allclose(got[name], ref[name], rtol=1e-12, err_msg=name)
+
+
+def test_latin1_units_row_is_named_as_an_encoding_problem(procedure, tmp_path, capsys):
+    # the header is ASCII, only the units row holds the Latin-1 degree sign (byte 0xb0):
+    # it used to be refused as "column 'temperature' is in '\ufffdC' ... expects °C"
+    _, frame = procedure
+    export = _csv(tmp_path / "latin1.csv", frame, units=["s", "-", "-", "°C", "N", "m/s"], encoding="latin-1")
+    assert _fit(export, tmp_path / "out")[0] == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert "latin1.csv" in err[0] and "units row (line 2) is not UTF-8 text" in err[0]
+    assert "'temperature'" in err[0] and "is in" not in err[0]
+
+
+def test_application_with_a_single_sample_fails_quietly_with_its_reason(procedure, tmp_path):
+    _, frame = procedure
+    one = pd.DataFrame([dict(time=1e4, application=2, mu=0.4, temperature=100.0, normal_force=200.0,
+                             velocity=5.0)])
+    data = pd.concat([frame[frame.application == 1], one, frame[frame.application == 3]])
+    path = tmp_path / "single.parquet"
+    data[COLUMNS].to_parquet(path)
+    status, runtime_warnings = _fit(path, tmp_path / "out")
+    assert status == 0
+    assert not runtime_warnings, [str(w.message) for w in runtime_warnings]   # was: Mean of empty slice
+    table = pd.read_csv(tmp_path / "out" / "parameters.csv")
+    assert list(table["application"]) == [1, 2, 3]
+    row = table[table.application == 2].iloc[0]
+    assert row["status"] == "failed" and row["reason"].startswith("too short: 1 sample(s)")
