@@ -99,3 +99,18 @@ def test_sign_times_abs_law_in_every_evaluator(tmp_path):
     for backend in ("reference", "numpy"):
         got = float(model.evaluator(backend=backend).max_real({})[0])
         assert got == pytest.approx(expected, abs=1e-6), backend
+
+
+def test_law_complex_at_every_contact_state_is_refused_at_load_naming_its_rate(tmp_path, capsys):
+    # sqrt(-F_n) is complex wherever the pad is in contact: the search for the steady state
+    # at the defaults used to stop with "the derivation failed: ZeroDivisionError: complex
+    # division by zero" (Python's scalar arithmetic), naming no key
+    from modelgen.cli import main
+
+    _model(tmp_path, "negsqrt", "c*sqrt(-F_n)")
+    status = main(["docs", str(tmp_path / "hoffmann_negsqrt.toml"), "--out", str(tmp_path / "docs")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(err) == 1
+    assert "negsqrt.toml" in err[0] and "key 'states.μ.rate'" in err[0]
+    assert "the steady state is not finite at the default parameters" in err[0]
+    assert "ZeroDivisionError" not in err[0]

@@ -30,7 +30,17 @@ STATE_STARTS = (1.0, 0.5, 0.1, 10.0, 0.0)
 def _functions(rows, unknowns):
     f = sp.lambdify(unknowns, list(rows), modules="numpy")
     J = sp.lambdify(unknowns, sp.Matrix(rows).jacobian(unknowns).tolist(), modules="numpy")
-    return (lambda x: _real(f(*x)).ravel(), lambda x: _real(J(*x)).reshape(len(rows), len(unknowns)))
+    n, m = len(rows), len(unknowns)
+    return (lambda x: _values(f, x, (n,)).ravel(), lambda x: _values(J, x, (n, m)).reshape(n, m))
+
+
+def _values(fn, x, shape) -> np.ndarray:
+    """``fn(*x)`` as :func:`_real`; NaN where Python's scalar arithmetic raises (a complex
+    division by zero: ``1/sqrt(-F_n)`` at ``F_n = 0``), so Newton treats it as undefined."""
+    try:
+        return _real(fn(*x))
+    except (ZeroDivisionError, OverflowError):
+        return np.full(shape, np.nan)
 
 
 def _real(values) -> np.ndarray:
