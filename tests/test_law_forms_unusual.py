@@ -114,3 +114,23 @@ def test_law_complex_at_every_contact_state_is_refused_at_load_naming_its_rate(t
     assert "negsqrt.toml" in err[0] and "key 'states.μ.rate'" in err[0]
     assert "the steady state is not finite at the default parameters" in err[0]
     assert "ZeroDivisionError" not in err[0]
+
+
+def test_unsigned_parameter_far_out_maps_without_a_numpy_warning():
+    # an output-error fit stepping an unsigned parameter far out (theta = 800) used to print
+    # "RuntimeWarning: invalid value encountered in multiply" (0 * exp(800)) on stderr
+    import warnings
+
+    from modelgen.identify.base import prepare
+    from modelgen.identify.least_squares import Transform
+    from modelgen.symbolic.derive import friction_law
+    from modelgen.symbolic.spec import read_law
+
+    law = prepare(friction_law(read_law(Path(modelgen.__file__).parent / "models" / "ratestate.toml"))[0])
+    tr = Transform(law, ("mu_0", "a", "b", "D_c"), {})
+    theta = tr.to_theta({"mu_0": 0.4, "a": 0.01, "b": 0.004, "D_c": 0.5})
+    theta[2] = 800.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        full = dict(zip(law.params, tr.full(theta)))
+    assert full["b"] == 800.0 and full["a"] == pytest.approx(0.01) and full["mu_0"] == pytest.approx(0.4)

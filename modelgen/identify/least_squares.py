@@ -75,7 +75,8 @@ class Transform:
         """All law parameters (n_p,) from θ (k,): the free ones from θ, the rest from ``base``."""
         p = (self.base if base is None else base).copy()
         with np.errstate(over="ignore"):
-            p[self.index] = np.where(self.signs != 0, self.signs * np.exp(theta), theta)
+            signed = self.signs != 0            # exp of a signed parameter's log only: 0 * exp(large) is NaN
+            p[self.index] = np.where(signed, self.signs * np.exp(np.where(signed, theta, 0.0)), theta)
         return p
 
     def jacobian_factor(self, theta: np.ndarray) -> np.ndarray:
