@@ -84,3 +84,22 @@ def test_application_with_a_single_sample_fails_quietly_with_its_reason(procedur
     assert list(table["application"]) == [1, 2, 3]
     row = table[table.application == 2].iloc[0]
     assert row["status"] == "failed" and row["reason"].startswith("too short: 1 sample(s)")
+
+
+def test_time_column_in_minutes_is_never_an_ok_equation_error_fit(procedure, tmp_path):
+    # the same samples with the time column in minutes: a record of 0.25 "s" whose friction
+    # relaxes in 0.05 "s". The TVR weight (0.003 s^2) then smooths the dynamics away, and the
+    # equation-error fit used to be `ok` with delta 0.17 +- 0.014 where the data say 5.1 (z = -350)
+    path, frame = procedure
+    assert _fit(path, tmp_path / "seconds")[0] == 0
+    seconds = pd.read_csv(tmp_path / "seconds" / "parameters.csv")
+    assert (seconds["status"] == "ok").sum() >= 2
+    minutes = frame.copy()
+    minutes["time"] = minutes["time"] / 60.0
+    data = tmp_path / "minutes.parquet"
+    minutes.to_parquet(data)
+    assert _fit(data, tmp_path / "minutes")[0] == 0
+    table = pd.read_csv(tmp_path / "minutes" / "parameters.csv")
+    assert not (table["status"] == "ok").any(), table[["status", "delta", "se_delta"]]
+    for reason in table["reason"]:
+        assert "the TV smoothing leaves structure in" in reason and "time column is in seconds" in reason

@@ -258,6 +258,21 @@ def _identifiability_sentences(lib, opts, degenerate, flat, vague, flagged, unex
     return parts
 
 
+#: largest lag-1 correlation of a state's ``raw - TV-smoothed`` residual the equation-error
+#: fit accepts. White sensor noise gives at most 0.036 over the 922 series of the default
+#: procedure (100 Hz), 0.198 at 1 kHz, 0.017 at 5 kHz, -0.24 at 10 Hz; a smoother that
+#: removes the record's dynamics (the default procedure with its time column in minutes)
+#: 0.68 ... 0.97 in the worse-smoothed output of every application
+MAX_SMOOTHING_LAG1 = 0.5
+
+
+def _lag1(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    x = x - x.mean() if x.size else x
+    power = float(np.dot(x, x))
+    return float(np.dot(x[1:], x[:-1]) / power) if x.size > 2 and power > 0 else 0.0
+
+
 class EquationError(Estimator):
     """TVR + known-structure regression (every state measured). See the module doc."""
 
@@ -301,6 +316,7 @@ class EquationError(Estimator):
         raw[blocked] = np.nan
         inputs = np.array([values[name] for name in law.inputs])
         blocked, reasons = self._relaxation(raw, inputs, blocked, reasons)
+        blocked, reasons = self._smoothing_residual(signals, values, observed, raw, blocked, reasons)
         self.params_ = dict(zip(lib.parameters, raw.tolist()))
         self.status_ = "non-identifiable" if blocked else "ok"
         self.reason_ = "; ".join(reasons)
@@ -386,6 +402,32 @@ class EquationError(Estimator):
         note = (f"{', '.join(lib.parameters[i] for i in drop) or 'the fit'} rejected: the fitted "
                 + ", ".join(f"{lib.states[j]}' does not relax ({rates[j]:+.3g} 1/s at the mean inputs)"
                             for j in growing))
+        raw[drop] = np.nan
+        return sorted(blocked + drop), reasons + [note]
+
+    def _smoothing_residual(self, signals, values, observed, raw, blocked, reasons):
+        """Reject the rates of every state whose TV smoothing leaves structure in ``raw -
+        smoothed`` (lag-1 correlation above :data:`MAX_SMOOTHING_LAG1`; white sensor noise
+        gives about 0). The derivative is then biased and the covariance, which takes that
+        residual as white noise, far too small: the TVR weight (s^2) is long against the
+        record's own time scale (a time column in minutes, a record of fast dynamics)."""
+        lib, opts = self.law.library, self.options
+        coefficient_column = self.coefficient_column()
+        smeared = {}
+        for j, state in enumerate(lib.states):
+            column = self.law.column(state)
+            correlation = _lag1(signals.raw(column)[observed] - values[state][observed])
+            if correlation > MAX_SMOOTHING_LAG1:
+                smeared[j] = (column, correlation, opts.alpha_mu if column == coefficient_column else opts.alpha_T)
+        if not smeared:
+            return blocked, reasons
+        deps = lib.depends_on()
+        drop = [i for i, p in enumerate(lib.parameters) if i not in blocked and any(j in smeared for j, _ in deps[p])]
+        note = (f"{', '.join(lib.parameters[i] for i in drop) or 'the fit'} rejected: the TV smoothing leaves "
+                + ", ".join(f"structure in {column!r} (lag-1 correlation {c:.2f} of raw - smoothed; white noise: "
+                            f"about 0) at the weight {a:g} s^2" for column, c, a in smeared.values())
+                + f", long against the record's time scale (sampling step {signals.dt:.3g} s): lower --alpha-mu / "
+                  "--alpha-T, or check that the time column is in seconds")
         raw[drop] = np.nan
         return sorted(blocked + drop), reasons + [note]
 
