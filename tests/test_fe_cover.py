@@ -218,7 +218,9 @@ def test_shift_exactly_at_an_eigenvalue_is_moved():
     shift = cea._shift_solve(pencil, 2.0 + 0j, 6, CEAOptions())
     assert shift.sigma != 2.0 and np.min(np.abs(shift.lam - 2.0)) < 1e-10
     result = solve_region(M, D, K, (0.5, 10.5, -1.0, 1.0), SPARSE)
-    np.testing.assert_allclose(np.sort(result.eigenvalues.real), np.arange(1.0, 11.0), rtol=1e-12)
+    found = np.sort(result.eigenvalues.real)    # those right of Re = 10.5 the shifts found are reported too
+    np.testing.assert_allclose(found[found < 10.5], np.arange(1.0, 11.0), rtol=1e-12)
+    np.testing.assert_allclose(found[found > 10.5], np.arange(11.0, 11.0 + (found > 10.5).sum()), rtol=1e-12)
     assert result.complete and np.all(result.eigenvalues.imag == 0)
 
 

@@ -18,6 +18,8 @@ import math
 
 import click
 
+from ..fe.stability import verdict
+
 from ..errors import UserError
 from .options import CEA_MAX_SHIFTS, CEA_PER_SHIFT, parse_assignments
 
@@ -54,7 +56,8 @@ def command(model, assignments, region, per_shift, max_shifts, fmt, workers, sch
         raise UserError("cea analyses matrix models (mechanics kind = \"matrices\"); use the Python API "
                         "for symbolic models", source=model)
     from ..fe.cea import CEAOptions
-    from ..fe.stability import classify, verdict
+    from ..fe.evaluator import resolve_region
+    from ..fe.stability import classify
 
     from ..runtime.executor import make_executor
 
@@ -62,13 +65,15 @@ def command(model, assignments, region, per_shift, max_shifts, fmt, workers, sch
     with make_executor(workers, scheduler) as executor:
         options = CEAOptions(per_shift=per_shift, max_shifts=max_shifts, max_per_shift=max(200, per_shift),
                              batch=batch or max(int(executor.workers), 1))
-        result = loaded.evaluator("sparse", options).solve(params, region, executor=executor)[0]
+        evaluator = loaded.evaluator("sparse", options)
+        result = evaluator.solve(params, region, executor=executor)[0]
     if result.method == "invalid":
         raise UserError(f"invalid parameter set: {result.reason}", source=model)
     kinds = classify(result.eigenvalues, result.tolerances)
     rows = [_row(lam, eta, tol, kind) for lam, eta, tol, kind in
             zip(result.eigenvalues, result.residuals, result.tolerances, kinds)]
-    overall = verdict(result.eigenvalues, result.tolerances) if result.complete else "unknown (cover incomplete)"
+    used = resolve_region(region, evaluator.region)
+    overall = _overall(result, used)
     counts = {kind: int(sum(k == kind for k in kinds)) for kind in ("stable", "marginal", "flutter", "divergence")}
     if fmt == "json":
         click.echo(json.dumps({"model": loaded.name, "verdict": overall, "complete": bool(result.complete),
@@ -81,11 +86,23 @@ def command(model, assignments, region, per_shift, max_shifts, fmt, workers, sch
         for row in rows:
             click.echo(",".join(_text(row[key]) for key in COLUMNS))
     else:
-        _table(loaded.name, result, rows, counts, overall)
+        _table(loaded.name, result, used, rows, counts,
+               overall)
     if not result.complete:
         click.echo(f"the region is not covered ({100 * result.coverage:.1f} %): eigenvalues may be missing; raise "
                    f"--per-shift (now {per_shift}) or --max-shifts (now {max_shifts}), or narrow the region", err=True)
         raise click.exceptions.Exit(1)
+
+
+def _overall(result, region) -> str:
+    """The set's verdict; on the sparse path a verdict without an unstable eigenvalue says that
+    the shifts searched only to the region's right bound (one found beyond it is reported)."""
+    if not result.complete:
+        return "unknown (cover incomplete)"
+    overall = verdict(result.eigenvalues, result.tolerances)
+    if result.method != "dense" and overall in ("stable", "marginal"):
+        overall += f" for Re λ < {region[1]:g} (the region's bound: the shifts do not search beyond it)"
+    return overall
 
 
 def _row(lam: complex, eta: float, tol: float, kind: str) -> dict:
@@ -99,8 +116,10 @@ def _text(value) -> str:
     return repr(value) if isinstance(value, float) else str(value)
 
 
-def _table(name: str, result, rows: list[dict], counts: dict, overall: str) -> None:
-    click.echo(f"{name}: {result.eigenvalues.size} eigenvalues in the region "
+def _table(name: str, result, region, rows: list[dict], counts: dict, overall: str) -> None:
+    beyond = int((result.eigenvalues.real >= region[1]).sum())
+    right = f", {beyond} of them to the right of Re = {region[1]:g} (found, reported)" if beyond else ""
+    click.echo(f"{name}: {result.eigenvalues.size} eigenvalues in the region{right} "
                f"({result.method}, {result.factorizations} factorizations, {result.solves} solves, "
                f"{result.seconds:.2f} s, coverage {100 * result.coverage:.1f} %"
                f"{'' if result.complete else ', INCOMPLETE'})")

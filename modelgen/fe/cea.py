@@ -2,7 +2,8 @@
 
 Finds every eigenvalue ``λ`` of ``(λ² M + λ D + K) x = 0`` (real sparse n x n matrices;
 M may be singular, e.g. bordered by algebraic rows) with ``re_lo < Re λ < re_hi`` and
-``im_lo < Im λ < im_hi``.
+``im_lo < Im λ < im_hi``, and those of the Im band found to the right of ``re_hi``
+(:func:`open_right`: the right bound limits the search, never the answer).
 
 **Linearisation.** ``A z = λ B z`` with ``z = (x, λx)``, ``A = [[0, I], [-K, -D]]``,
 ``B = diag(I, M)``. Shift-invert Arnoldi (ARPACK via :func:`scipy.sparse.linalg.eigs`)
@@ -188,6 +189,15 @@ def in_region(lam: np.ndarray, region) -> np.ndarray:
     return (lam.real > re_lo) & (lam.real < re_hi) & (lam.imag >= im_lo) & (lam.imag <= im_hi)
 
 
+def open_right(region) -> tuple[float, float, float, float]:
+    """``region`` without its right bound: what is *reported*. ``re_hi`` bounds the search (the
+    shifts' cover), never the answer: an eigenvalue found to its right (dense path and reduced
+    model: every one; sparse path: those in the trusted discs) is a faster-growing mode of the
+    band, not a stable one."""
+    re_lo, _, im_lo, im_hi = region
+    return re_lo, np.inf, im_lo, im_hi
+
+
 def _in_cover(lam: np.ndarray, rect) -> np.ndarray:
     """Like :func:`in_region` for the upper cover, with slack (real eigenvalues' round-off)."""
     re_lo, re_hi, im_lo, im_hi = rect
@@ -302,7 +312,7 @@ def solve_region(M, D, K, region, options: CEAOptions | None = None, vectors: bo
     scaled_region = tuple(v / gamma for v in region)
     with blas_threads(options.blas_threads):
         if 2 * pencil.n <= options.dense_below:
-            result = _dense(pencil, scaled_region, options)
+            result = _dense(pencil, open_right(scaled_region), options)
         else:
             result = _arnoldi(pencil, scaled_region, options, executor)
         lam, X = result.eigenvalues, result.vectors
@@ -311,7 +321,7 @@ def solve_region(M, D, K, region, options: CEAOptions | None = None, vectors: bo
     result.eigenvalues = gamma * lam
     result.shifts = gamma * result.shifts
     result.radii = gamma * result.radii
-    keep = in_region(result.eigenvalues, region)   # the scaling's rounding at the region's edges
+    keep = in_region(result.eigenvalues, open_right(region))   # the scaling's rounding at the edges
     if not keep.all():
         result.eigenvalues, result.residuals, result.tolerances = (a[keep] for a in (
             result.eigenvalues, result.residuals, result.tolerances))
@@ -649,7 +659,7 @@ def _arnoldi(pencil: _Pencil, region, options: CEAOptions, executor=None) -> CEA
                                                                     executor)
     lam, X, eta, _ = _merge([(s.lam, s.X, s.eta) for s in shifts])
     found = X[:, lam.imag >= 0]
-    lam, X, eta = _mirror(lam, X, eta, region)
+    lam, X, eta = _mirror(lam, X, eta, open_right(region))
     order = sort_descending(lam)
     return CEAResult(lam[order], eta[order], X[:, order], found, centres, radii,
                      coverage.covered_fraction(rect, centres, radii), not gaps,

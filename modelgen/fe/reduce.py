@@ -52,7 +52,7 @@ import numpy as np
 from ..errors import UserError
 from ..parameters import broadcast
 from ..runtime.blas import blas_threads
-from .cea import CEAOptions, companion, finite_pencil_eigenvalues, in_region, sort_descending
+from .cea import CEAOptions, companion, finite_pencil_eigenvalues, in_region, open_right, sort_descending
 from .evaluator import MatrixEvaluator, max_real_of, resolve_region
 
 CHUNK = 256
@@ -547,7 +547,7 @@ class ReducedEvaluator(MatrixEvaluator):
         """Reduced eigenvalues in the region per set (list of complex arrays, descending real
         part); ``progress`` as for :meth:`all_eigenvalues`."""
         region = resolve_region(region, self.region)
-        return [lam if np.isnan(lam.real).any() else lam[in_region(lam, region)]
+        return [lam if np.isnan(lam.real).any() else lam[in_region(lam, open_right(region))]
                 for lam in self.all_eigenvalues(params, progress)]
 
 
@@ -572,7 +572,7 @@ def compare(reduced: ReducedEvaluator, full, params, region=None) -> list[dict]:
     approx = reduced.all_eigenvalues(params)
     out = []
     for lam, mu in zip(exact, approx):
-        inside = mu[in_region(mu, region)]
+        inside = mu[in_region(mu, open_right(region))]
         scale = float(np.abs(lam).max()) if lam.size else 1.0
         if lam.size and mu.size:
             gaps = np.abs(lam[:, None] - mu[None, :]).min(axis=1) / scale
