@@ -74,7 +74,7 @@ mu = 0.3
 """
 
 
-def write_pair(folder: Path, n: int, region=(-100.0, 100.0, 0.0, 5000.0), seed: int = 1) -> Path:
+def write_pair(folder: Path, n: int, region=(-100.0, 100.0, 0.0, 5000.0), seed: int = 1, chain: float = 1e4) -> Path:
     """The flutter pair in DOFs 0, 1 of ``n`` (the rest a weakly coupled stable chain), in
     four file formats (symmetric Matrix Market triangle, save_npz, .npy, .mat)."""
     rng = np.random.default_rng(seed)
@@ -85,7 +85,7 @@ def write_pair(folder: Path, n: int, region=(-100.0, 100.0, 0.0, 5000.0), seed: 
     for i in range(2, n):
         K0[i, i] = rng.uniform(1e6, 9e6)
     for i in range(2, n - 1):
-        K0[i, i + 1] = K0[i + 1, i] = 1e4
+        K0[i, i + 1] = K0[i + 1, i] = chain
     folder.mkdir(parents=True, exist_ok=True)
     scipy.io.mmwrite(str(folder / "K0.mtx"), K0.tocoo(), symmetry="symmetric")
     sp.save_npz(folder / "KR.npz", KR.tocsr())
@@ -94,6 +94,23 @@ def write_pair(folder: Path, n: int, region=(-100.0, 100.0, 0.0, 5000.0), seed: 
     (folder / "pair.toml").write_text(MECHANICS.format(region=list(region)))
     (folder / "pair_coulomb.toml").write_text(COMPOSED)
     return folder / "pair_coulomb.toml"
+
+
+def dense_band(folder: Path, mu: float, region) -> np.ndarray:
+    """Finite eigenvalues of the files' QEP in ``region`` by scipy's QZ of the companion pencil."""
+    import scipy.linalg
+
+    M = np.load(folder / "M.npy")
+    D = scipy.io.loadmat(str(folder / "D.mat"))["D"].toarray()
+    K = scipy.io.mmread(str(folder / "K0.mtx")).toarray() + mu * sp.load_npz(folder / "KR.npz").toarray()
+    n = M.shape[0]
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-K, -D]])
+    B = np.block([[np.eye(n), np.zeros((n, n))], [np.zeros((n, n)), M]])
+    alpha, beta = scipy.linalg.eig(A, B, right=False, homogeneous_eigvals=True)
+    lam = alpha[np.abs(beta) > 1e-12 * np.abs(alpha)] / beta[np.abs(beta) > 1e-12 * np.abs(alpha)]
+    re_lo, re_hi, im_lo, im_hi = region
+    return lam[(lam.real > re_lo) & (lam.real < re_hi) & (lam.imag >= im_lo) & (lam.imag <= im_hi)
+               & (lam.imag >= 0)]
 
 
 def cea_json(capsys, path: Path, *args: str) -> tuple[int, dict]:
@@ -137,3 +154,56 @@ def test_sparse_verdict_names_its_right_bound(tmp_path, capsys):
     assert status == 0 and out["verdict"] == "flutter"
     top = out["eigenvalues"][0]
     assert abs(complex(top["re"], top["im"]) - exact) < 1e-8 * abs(exact)
+
+
+def _edit_npy(path: Path, edit) -> None:
+    array = np.load(path)
+    edit(array)
+    np.save(path, array)
+
+
+def test_singular_mass_keeps_finite_accuracies(tmp_path, capsys):
+    """A massless DOF (M[4,4] = 0) of a decoupled chain: the other modes are computed to the
+    last bit, P(λ) is exactly singular in floating point and the left vector's LU met a zero
+    pivot: the accuracy was inf, a stable mode 'marginal', and scipy's warning leaked out."""
+    path = write_pair(tmp_path, 10)
+    _edit_npy(tmp_path / "M.npy", lambda m: m.__setitem__((4, 4), 0.0))
+    status, out = cea_json(capsys, path, "--set", "mu=0.2")
+    assert status == 0 and out["verdict"] == "stable"
+    assert "Warning" not in capsys.readouterr().err
+    for e in out["eigenvalues"]:
+        assert e["tolerance"] < 1e-6 and e["verdict"] == "stable"
+    # the massless DOF is first order (far left of the region): 9 of the 10 pairs, as a QZ here says
+    reference = dense_band(tmp_path, 0.2, (-100.0, np.inf, -5000.0, 5000.0))
+    assert reference.size == len(out["eigenvalues"]) == 9
+    found = np.array([complex(e["re"], e["im"]) for e in out["eigenvalues"]])
+    assert np.abs(found[:, None] - reference[None, :]).min(axis=1).max() < 1e-10 * np.abs(reference).max()
+
+
+def test_indefinite_stiffness_is_divergence(tmp_path, capsys):
+    """K0[0,0] = -1e6: a real root λ = -c/2 + sqrt(c²/4 + 1e6) = 990.05 right of Re = 100."""
+    path = write_pair(tmp_path, 10)
+    lines = (tmp_path / "K0.mtx").read_text().splitlines()
+    data = [i for i, line in enumerate(lines) if not line.startswith("%")][1:]
+    first = next(i for i in data if lines[i].split()[:2] == ["1", "1"])
+    lines[first] = "1 1 -1e6"
+    (tmp_path / "K0.mtx").write_text("\n".join(lines) + "\n")
+    status, out = cea_json(capsys, path, "--set", "mu=0.0")
+    root = -C / 2 + np.sqrt(C * C / 4 + 1e6)
+    assert status == 0 and out["verdict"] == "divergence"
+    assert out["eigenvalues"][0]["im"] == 0 and out["eigenvalues"][0]["re"] == pytest.approx(root, rel=1e-12)
+
+
+def test_condition_number_at_an_exactly_singular_p():
+    """λ = 2i of M = I, D = 0, K = diag(4, 9): P(λ) = λ²M + K is exactly singular in floating
+    point (a zero pivot). The condition number was inf (the mode 'marginal'); it is
+    (|λ|²‖M‖ + ‖K‖)‖x‖‖y‖/|yᴴ 2λM x| = (4√2 + √97)/4 with x = y = e1."""
+    import warnings
+
+    from modelgen.fe import cea
+
+    pencil = cea._Pencil(sp.identity(2, format="csr"), sp.csr_matrix((2, 2)), sp.diags([4.0, 9.0]).tocsr())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        kappa = cea._condition(pencil, 2j, np.array([1.0, 0.0], dtype=complex))
+    assert kappa == pytest.approx((4 * np.sqrt(2) + np.sqrt(97)) / 4, rel=1e-9)

@@ -87,6 +87,8 @@ INDEPENDENT = 1e-2
 SAFETY = 10.0
 #: backward error floor (rounding of the assembly and of the scaling)
 ETA_FLOOR = 1e-15
+#: relative move of λ for the left eigenvector when P(λ) is exactly singular in floating point
+NUDGE = 1e-12
 #: condition numbers are computed where |Re λ| <= CANDIDATE * eta * |λ|
 CANDIDATE = 1e8
 #: a shift on the centre line of a tall band aims at a trusted disc of this many half-widths
@@ -373,27 +375,44 @@ def tolerances(pencil: _Pencil, lam: np.ndarray, X: np.ndarray, eta: np.ndarray,
     return SAFETY * kappa * eta
 
 
-def _condition(pencil: _Pencil, lam: complex, x: np.ndarray) -> float:
-    """Absolute condition number of the simple eigenvalue ``lam`` with right vector ``x``."""
-    n = pencil.n
-    P = pencil.at(lam)
+def _left_vector(pencil: _Pencil, lam: complex) -> np.ndarray | None:
+    """Left eigenvector by two steps of inverse iteration on ``P(λ)ᴴ`` (None when it fails).
+    An eigenvalue computed to the last bit (a DOF decoupled from the rest) can make ``P(λ)``
+    exactly singular in floating point, a zero pivot: the iteration is then repeated at ``λ``
+    moved by ``NUDGE`` relative, which converges to the same vector."""
+    for shift in (lam, lam + NUDGE * max(abs(lam), 1e-300) * (1 + 1j)):
+        y = _inverse_iteration(pencil.at(shift), pencil.n)
+        if y is not None:
+            return y
+    return None
+
+
+def _inverse_iteration(P, n: int) -> np.ndarray | None:
+    import warnings
+
     rng = np.random.default_rng(1)
-    b = rng.standard_normal(n) + 1j * rng.standard_normal(n)
+    y = rng.standard_normal(n) + 1j * rng.standard_normal(n)
     try:
-        if n <= 2000:
-            lu = scipy.linalg.lu_factor(P.toarray(), check_finite=False)
-            solve = lambda v: scipy.linalg.lu_solve(lu, v, trans=2, check_finite=False)  # noqa: E731
-        else:
-            lu_sparse = sla.splu(P.tocsc())
-            solve = lambda v: lu_sparse.solve(v, trans="H")  # noqa: E731
-        y = b
-        with np.errstate(all="ignore"):
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
+            if n <= 2000:
+                lu = scipy.linalg.lu_factor(P.toarray(), check_finite=False)
+                solve = lambda v: scipy.linalg.lu_solve(lu, v, trans=2, check_finite=False)  # noqa: E731
+            else:
+                lu_sparse = sla.splu(P.tocsc())
+                solve = lambda v: lu_sparse.solve(v, trans="H")  # noqa: E731
             for _ in range(2):
                 y = solve(y)
                 y = y / np.linalg.norm(y)
     except (RuntimeError, ValueError, np.linalg.LinAlgError):
-        return np.inf
-    if not np.all(np.isfinite(y)):
+        return None
+    return y if np.all(np.isfinite(y)) else None
+
+
+def _condition(pencil: _Pencil, lam: complex, x: np.ndarray) -> float:
+    """Absolute condition number of the simple eigenvalue ``lam`` with right vector ``x``."""
+    y = _left_vector(pencil, lam)
+    if y is None:
         return np.inf
     derivative = (2 * lam) * (pencil.M @ x) + pencil.D @ x
     denominator = abs(np.vdot(y, derivative))
