@@ -207,3 +207,15 @@ def test_condition_number_at_an_exactly_singular_p():
         warnings.simplefilter("error")
         kappa = cea._condition(pencil, 2j, np.array([1.0, 0.0], dtype=complex))
     assert kappa == pytest.approx((4 * np.sqrt(2) + np.sqrt(97)) / 4, rel=1e-9)
+
+
+def test_a_region_without_eigenvalues_is_not_called_stable(tmp_path, capsys):
+    """1.6-3.2 kHz holds no mode of the pair's model (all below 470 Hz), also at mu = 0.5 where
+    it flutters: the verdict was 'stable' with 0 eigenvalues, exit 0."""
+    path = write_pair(tmp_path, 10)
+    for mu in ("0.2", "0.5"):
+        status = main(["cea", str(path), "--set", f"mu={mu}", "--region", "-100", "100", "10000", "20000"])
+        captured = capsys.readouterr()
+        assert status == 1
+        assert "verdict: not determined (no eigenvalue in the region)" in captured.out
+        assert "stable (" not in captured.out and "holds no eigenvalue" in captured.err

@@ -88,6 +88,10 @@ def command(model, assignments, region, per_shift, max_shifts, fmt, workers, sch
     else:
         _table(loaded.name, result, used, rows, counts,
                overall)
+    if result.complete and result.eigenvalues.size == 0:
+        click.echo("the region holds no eigenvalue, which says nothing of the model's stability: widen the region "
+                   "(a band without modes, or matrices in other units than the region's 1/s and rad/s)", err=True)
+        raise click.exceptions.Exit(1)
     if not result.complete:
         click.echo(f"the region is not covered ({100 * result.coverage:.1f} %): eigenvalues may be missing; raise "
                    f"--per-shift (now {per_shift}) or --max-shifts (now {max_shifts}), or narrow the region", err=True)
@@ -99,6 +103,8 @@ def _overall(result, region) -> str:
     the shifts searched only to the region's right bound (one found beyond it is reported)."""
     if not result.complete:
         return "unknown (cover incomplete)"
+    if result.eigenvalues.size == 0:
+        return "not determined (no eigenvalue in the region)"
     overall = verdict(result.eigenvalues, result.tolerances)
     if result.method != "dense" and overall in ("stable", "marginal"):
         overall += f" for Re λ < {region[1]:g} (the region's bound: the shifts do not search beyond it)"
