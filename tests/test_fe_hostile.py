@@ -219,3 +219,16 @@ def test_a_region_without_eigenvalues_is_not_called_stable(tmp_path, capsys):
         assert status == 1
         assert "verdict: not determined (no eigenvalue in the region)" in captured.out
         assert "stable (" not in captured.out and "holds no eigenvalue" in captured.err
+
+
+def test_reduced_model_reports_the_root_right_of_the_region(tmp_path):
+    """The study's path: a reduced model of the 300-DOF pair (snapshots at mu = 0.3, 0.6, region
+    Re < 30) evaluated over mu. Its max Re was that of the region only (-10 where the flutter root
+    lies right of Re = 30), so the default study called those sets stable (P(stable) 0.816 instead
+    of 0.545 on the synthetic procedure with mu_c moved to 0.4)."""
+    path = write_pair(tmp_path, 300, region=(-100.0, 30.0, 0.0, 5000.0))
+    red = modelgen.load_model(path).reduced({"mu": [0.3, 0.6]})
+    mus = np.array([0.2, 0.26, 0.3, 0.45, 0.6])
+    exact = np.array([max(flutter_root(m).real, -C / 2) for m in mus])
+    assert exact[-1] > 30
+    np.testing.assert_allclose(red.max_real({"mu": mus}), exact, rtol=1e-8, atol=1e-8)
