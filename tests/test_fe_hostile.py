@@ -232,3 +232,21 @@ def test_reduced_model_reports_the_root_right_of_the_region(tmp_path):
     exact = np.array([max(flutter_root(m).real, -C / 2) for m in mus])
     assert exact[-1] > 30
     np.testing.assert_allclose(red.max_real({"mu": mus}), exact, rtol=1e-8, atol=1e-8)
+
+
+@pytest.mark.parametrize("arrays, message", [
+    (dict(format="csr", data=[1.0], indices=[12], indptr=[0, 1] + [1] * 9), "'indices' entry 0 is 12, outside 0..9"),
+    (dict(format="csr", data=[1.0, 2.0], indices=[1, 2], indptr=[0, 2, 1] + [2] * 8), "the csr arrays do not fit"),
+    (dict(format="csc", data=[1.0, 2.0], indices=[1, 2], indptr=[0, 2]), "the csc arrays do not fit"),
+    (dict(format="coo", data=[1.0], row=[-1], col=[0]), "'row' entry 0 is -1, outside 0..9"),
+    (dict(format="coo", data=[1.0], row=[1.5], col=[0.0]), "'row' holds float64 values, not integer indices"),
+    (dict(format="coo", data=[1.0, 2.0], row=[1], col=[0]), "1 rows, 1 columns and 2 values"),
+])
+def test_sparse_archive_with_bad_indices_is_one_line(tmp_path, capsys, arrays, message):
+    """A save_npz archive whose index arrays do not fit its shape: a traceback (index 12 of 10
+    columns), or a fractional index truncated without a word."""
+    path = write_pair(tmp_path, 10)
+    np.savez(tmp_path / "KR.npz", shape=np.array([10, 10]), **{k: np.array(v) for k, v in arrays.items()})
+    assert main(["cea", str(path), "--set", "mu=0.2"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "key 'matrices.KR'" in err and message in err

@@ -170,15 +170,36 @@ def _sparse_npz(path: Path, archive: zipfile.ZipFile, fail) -> sp.spmatrix:
     data = np.asarray(data, dtype=np.complex128 if data.dtype.kind == "c" else np.float64) \
         if data.dtype.kind in "biufc" else data
     if fmt in ("csr", "csc"):
-        indices = _npz_member(path, archive, "indices", fail, dense=False)
-        indptr = _npz_member(path, archive, "indptr", fail, dense=False)
+        major, minor = shape if fmt == "csr" else shape[::-1]
+        indices = _indices(path, archive, "indices", minor, fail)
+        indptr = _indices(path, archive, "indptr", data.size + 1, fail)
+        if indptr.size != major + 1 or (indptr.size and (indptr[0] != 0 or indptr[-1] != data.size)) \
+                or np.any(np.diff(indptr) < 0) or indices.size != data.size:
+            raise fail(f"{path.name!r}: the {fmt} arrays do not fit together (indptr of length {indptr.size} "
+                       f"for {major} {'rows' if fmt == 'csr' else 'columns'}, from 0, nondecreasing, ending at "
+                       f"the {data.size} values; {indices.size} indices)")
         cls = sp.csr_matrix if fmt == "csr" else sp.csc_matrix
         return cls((data, indices, indptr), shape=shape)
     if fmt == "coo":
-        rows = _npz_member(path, archive, "row", fail, dense=False)
-        cols = _npz_member(path, archive, "col", fail, dense=False)
+        rows = _indices(path, archive, "row", shape[0], fail)
+        cols = _indices(path, archive, "col", shape[1], fail)
+        if not rows.size == cols.size == data.size:
+            raise fail(f"{path.name!r}: {rows.size} rows, {cols.size} columns and {data.size} values")
         return sp.coo_matrix((data, (rows, cols)), shape=shape)
     return sp.load_npz(str(path))
+
+
+def _indices(path: Path, archive: zipfile.ZipFile, member: str, bound: int, fail) -> np.ndarray:
+    """An index array of a sparse archive: integers in ``0 .. bound - 1`` (0-based, as scipy writes
+    them); a fractional, negative or too large index is an error naming the first one."""
+    values = _npz_member(path, archive, member, fail, dense=False).reshape(-1)
+    if values.dtype.kind not in "iu":
+        raise fail(f"{path.name!r}: {member!r} holds {values.dtype} values, not integer indices")
+    bad = np.flatnonzero((values < 0) | (values >= bound))
+    if bad.size:
+        raise fail(f"{path.name!r}: {member!r} entry {int(bad[0])} is {int(values[bad[0]])}, outside "
+                   f"0..{bound - 1} (0-based indices)")
+    return values
 
 
 def _check_declared(path: Path, shape: tuple, fail, dense: bool, stored: int | None = None,
