@@ -250,3 +250,31 @@ def test_sparse_archive_with_bad_indices_is_one_line(tmp_path, capsys, arrays, m
     assert main(["cea", str(path), "--set", "mu=0.2"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "key 'matrices.KR'" in err and message in err
+
+
+def test_units_and_dof_order_do_not_change_the_answer(tmp_path, capsys):
+    """The 300-DOF pair (sparse path) written again in mm, g, ms (M' = 1e3 M, D' = D, K' = 1e-3 K:
+    eigenvalues in 1/ms) with the DOFs in a random order, converted back to 1/s by the assembly
+    (M = 1e-6*M', D = 1e-3*D'): the same eigenvalues, the same flutter root as the closed form."""
+    base = write_pair(tmp_path / "si", 300, region=(-100.0, 300.0, 0.0, 5000.0))
+    folder = tmp_path / "mm_g_ms"
+    write_pair(folder, 300, region=(-100.0, 300.0, 0.0, 5000.0))
+    perm = np.random.default_rng(3).permutation(300)
+    P = sp.identity(300, format="csr")[perm]
+    K0 = P @ sp.csr_matrix(scipy.io.mmread(str(folder / "K0.mtx"))) @ P.T
+    scipy.io.mmwrite(str(folder / "K0.mtx"), sp.tril(1e-3 * K0).tocoo(), symmetry="symmetric", precision=17)
+    sp.save_npz(folder / "KR.npz", (P @ (1e-3 * sp.load_npz(folder / "KR.npz")) @ P.T).tocsr())
+    np.save(folder / "M.npy", 1e3 * np.eye(300)[perm][:, perm])
+    D = scipy.io.loadmat(str(folder / "D.mat"))["D"]
+    scipy.io.savemat(str(folder / "D.mat"), {"D": (P @ D @ P.T).tocsc()})
+    text = (folder / "pair.toml").read_text().replace('M = "M"', 'M = "1e-6*M"').replace('D = "D"', 'D = "1e-3*D"')
+    (folder / "pair.toml").write_text(text)
+    answers = []
+    for path in (base, folder / "pair_coulomb.toml"):
+        status, out = cea_json(capsys, path, "--set", "mu=0.5")
+        assert status == 0 and out["verdict"] == "flutter" and out["method"] == "arnoldi"
+        answers.append(np.array([complex(e["re"], e["im"]) for e in out["eigenvalues"]]))
+    si, converted = answers
+    assert si.size == converted.size == 299        # 298 stable modes and the flutter root (its partner: Re < -100)
+    assert np.abs(si[:, None] - converted[None, :]).min(axis=1).max() < 1e-10 * np.abs(si).max()
+    assert abs(converted[0] - flutter_root(0.5)) < 1e-8 * abs(flutter_root(0.5))
