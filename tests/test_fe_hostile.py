@@ -278,3 +278,16 @@ def test_units_and_dof_order_do_not_change_the_answer(tmp_path, capsys):
     assert si.size == converted.size == 299        # 298 stable modes and the flutter root (its partner: Re < -100)
     assert np.abs(si[:, None] - converted[None, :]).min(axis=1).max() < 1e-10 * np.abs(si).max()
     assert abs(converted[0] - flutter_root(0.5)) < 1e-8 * abs(flutter_root(0.5))
+
+
+def test_a_defective_double_eigenvalue_is_counted_twice(tmp_path, capsys):
+    """At mu = d/a = 0.25 the pair's stiffness eigenvalues coalesce into a Jordan block: the
+    QEP has λ = -c/2 ± i sqrt(a0 - c²/4) twice each (algebraic multiplicity 2, one eigenvector).
+    The merge of copies by parallel eigenvectors counted it once (9 eigenvalues, not 10)."""
+    path = write_pair(tmp_path, 10, chain=0.0)
+    status, out = cea_json(capsys, path, "--set", "mu=0.25")
+    assert status == 0 and out["verdict"] == "stable" and len(out["eigenvalues"]) == 10
+    double = complex(-C / 2, np.sqrt((K1 + K2) / 2 - C * C / 4))
+    near = [e for e in out["eigenvalues"] if abs(complex(e["re"], e["im"]) - double) < 1e-5 * abs(double)]
+    assert len(near) == 2
+    assert all(abs(complex(e["re"], e["im"]) - double) <= max(e["tolerance"], 1e-12 * abs(double)) for e in near)

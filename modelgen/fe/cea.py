@@ -446,11 +446,18 @@ def _dense(pencil: _Pencil, region, options: CEAOptions) -> CEAResult:
         lam = np.where(finite, alpha / np.where(finite, beta, 1.0), np.inf)
     keep = finite & _in_cover(np.where(finite, lam, 0), upper_cover(region))
     keep |= finite & _in_cover(np.where(finite, np.conj(lam), 0), upper_cover(region))
+    # QZ of the real pencil returns each complex pair as exact conjugates: keep the member in
+    # Im > 0 and no merge (two eigenvalues of QZ are never copies: a defective double eigenvalue,
+    # e.g. an undamped rigid-body mode or coalescing modes at a flutter boundary, has two of them
+    # with parallel vectors, which the merge counted once)
+    keep &= lam.imag >= 0
     lam, Z = lam[keep], Z[:, keep]
     X, eta = _best_block(pencil, lam, Z)
     good = eta <= options.residual_tol
+    pair = lam.imag[good] > 0
     lam, X, eta = _realified(pencil, lam[good], X[:, good], eta[good], options.residual_tol)
-    lam, X, eta, _ = _merge([(lam, X, eta)])
+    snapped = pair & (lam.imag == 0)        # a pair whose members are real: both eigenvalues stay
+    lam, X, eta = (np.concatenate([a, a[..., snapped]], axis=-1) for a in (lam, X, eta))
     found = X[:, lam.imag >= 0]
     lam, X, eta = _mirror(lam, X, eta, region)
     order = sort_descending(lam)
