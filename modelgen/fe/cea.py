@@ -2,7 +2,8 @@
 
 Finds every eigenvalue ``λ`` of ``(λ² M + λ D + K) x = 0`` (real sparse n x n matrices;
 M may be singular, e.g. bordered by algebraic rows) with ``re_lo < Re λ < re_hi`` and
-``im_lo < Im λ < im_hi``.
+``im_lo < Im λ < im_hi``, and those of the Im band found to the right of ``re_hi``
+(:func:`open_right`: the right bound limits the search, never the answer).
 
 **Linearisation.** ``A z = λ B z`` with ``z = (x, λx)``, ``A = [[0, I], [-K, -D]]``,
 ``B = diag(I, M)``. Shift-invert Arnoldi (ARPACK via :func:`scipy.sparse.linalg.eigs`)
@@ -86,6 +87,8 @@ INDEPENDENT = 1e-2
 SAFETY = 10.0
 #: backward error floor (rounding of the assembly and of the scaling)
 ETA_FLOOR = 1e-15
+#: relative move of λ for the left eigenvector when P(λ) is exactly singular in floating point
+NUDGE = 1e-12
 #: condition numbers are computed where |Re λ| <= CANDIDATE * eta * |λ|
 CANDIDATE = 1e8
 #: a shift on the centre line of a tall band aims at a trusted disc of this many half-widths
@@ -186,6 +189,15 @@ def in_region(lam: np.ndarray, region) -> np.ndarray:
     closed, so a region from ``Im = 0`` holds the real eigenvalues (0 Hz: static divergence)."""
     re_lo, re_hi, im_lo, im_hi = region
     return (lam.real > re_lo) & (lam.real < re_hi) & (lam.imag >= im_lo) & (lam.imag <= im_hi)
+
+
+def open_right(region) -> tuple[float, float, float, float]:
+    """``region`` without its right bound: what is *reported*. ``re_hi`` bounds the search (the
+    shifts' cover), never the answer: an eigenvalue found to its right (dense path and reduced
+    model: every one; sparse path: those in the trusted discs) is a faster-growing mode of the
+    band, not a stable one."""
+    re_lo, _, im_lo, im_hi = region
+    return re_lo, np.inf, im_lo, im_hi
 
 
 def _in_cover(lam: np.ndarray, rect) -> np.ndarray:
@@ -302,7 +314,7 @@ def solve_region(M, D, K, region, options: CEAOptions | None = None, vectors: bo
     scaled_region = tuple(v / gamma for v in region)
     with blas_threads(options.blas_threads):
         if 2 * pencil.n <= options.dense_below:
-            result = _dense(pencil, scaled_region, options)
+            result = _dense(pencil, open_right(scaled_region), options)
         else:
             result = _arnoldi(pencil, scaled_region, options, executor)
         lam, X = result.eigenvalues, result.vectors
@@ -311,7 +323,7 @@ def solve_region(M, D, K, region, options: CEAOptions | None = None, vectors: bo
     result.eigenvalues = gamma * lam
     result.shifts = gamma * result.shifts
     result.radii = gamma * result.radii
-    keep = in_region(result.eigenvalues, region)   # the scaling's rounding at the region's edges
+    keep = in_region(result.eigenvalues, open_right(region))   # the scaling's rounding at the edges
     if not keep.all():
         result.eigenvalues, result.residuals, result.tolerances = (a[keep] for a in (
             result.eigenvalues, result.residuals, result.tolerances))
@@ -363,27 +375,44 @@ def tolerances(pencil: _Pencil, lam: np.ndarray, X: np.ndarray, eta: np.ndarray,
     return SAFETY * kappa * eta
 
 
-def _condition(pencil: _Pencil, lam: complex, x: np.ndarray) -> float:
-    """Absolute condition number of the simple eigenvalue ``lam`` with right vector ``x``."""
-    n = pencil.n
-    P = pencil.at(lam)
+def _left_vector(pencil: _Pencil, lam: complex) -> np.ndarray | None:
+    """Left eigenvector by two steps of inverse iteration on ``P(λ)ᴴ`` (None when it fails).
+    An eigenvalue computed to the last bit (a DOF decoupled from the rest) can make ``P(λ)``
+    exactly singular in floating point, a zero pivot: the iteration is then repeated at ``λ``
+    moved by ``NUDGE`` relative, which converges to the same vector."""
+    for shift in (lam, lam + NUDGE * max(abs(lam), 1e-300) * (1 + 1j)):
+        y = _inverse_iteration(pencil.at(shift), pencil.n)
+        if y is not None:
+            return y
+    return None
+
+
+def _inverse_iteration(P, n: int) -> np.ndarray | None:
+    import warnings
+
     rng = np.random.default_rng(1)
-    b = rng.standard_normal(n) + 1j * rng.standard_normal(n)
+    y = rng.standard_normal(n) + 1j * rng.standard_normal(n)
     try:
-        if n <= 2000:
-            lu = scipy.linalg.lu_factor(P.toarray(), check_finite=False)
-            solve = lambda v: scipy.linalg.lu_solve(lu, v, trans=2, check_finite=False)  # noqa: E731
-        else:
-            lu_sparse = sla.splu(P.tocsc())
-            solve = lambda v: lu_sparse.solve(v, trans="H")  # noqa: E731
-        y = b
-        with np.errstate(all="ignore"):
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
+            if n <= 2000:
+                lu = scipy.linalg.lu_factor(P.toarray(), check_finite=False)
+                solve = lambda v: scipy.linalg.lu_solve(lu, v, trans=2, check_finite=False)  # noqa: E731
+            else:
+                lu_sparse = sla.splu(P.tocsc())
+                solve = lambda v: lu_sparse.solve(v, trans="H")  # noqa: E731
             for _ in range(2):
                 y = solve(y)
                 y = y / np.linalg.norm(y)
     except (RuntimeError, ValueError, np.linalg.LinAlgError):
-        return np.inf
-    if not np.all(np.isfinite(y)):
+        return None
+    return y if np.all(np.isfinite(y)) else None
+
+
+def _condition(pencil: _Pencil, lam: complex, x: np.ndarray) -> float:
+    """Absolute condition number of the simple eigenvalue ``lam`` with right vector ``x``."""
+    y = _left_vector(pencil, lam)
+    if y is None:
         return np.inf
     derivative = (2 * lam) * (pencil.M @ x) + pencil.D @ x
     denominator = abs(np.vdot(y, derivative))
@@ -417,11 +446,18 @@ def _dense(pencil: _Pencil, region, options: CEAOptions) -> CEAResult:
         lam = np.where(finite, alpha / np.where(finite, beta, 1.0), np.inf)
     keep = finite & _in_cover(np.where(finite, lam, 0), upper_cover(region))
     keep |= finite & _in_cover(np.where(finite, np.conj(lam), 0), upper_cover(region))
+    # QZ of the real pencil returns each complex pair as exact conjugates: keep the member in
+    # Im > 0 and no merge (two eigenvalues of QZ are never copies: a defective double eigenvalue,
+    # e.g. an undamped rigid-body mode or coalescing modes at a flutter boundary, has two of them
+    # with parallel vectors, which the merge counted once)
+    keep &= lam.imag >= 0
     lam, Z = lam[keep], Z[:, keep]
     X, eta = _best_block(pencil, lam, Z)
     good = eta <= options.residual_tol
+    pair = lam.imag[good] > 0
     lam, X, eta = _realified(pencil, lam[good], X[:, good], eta[good], options.residual_tol)
-    lam, X, eta, _ = _merge([(lam, X, eta)])
+    snapped = pair & (lam.imag == 0)        # a pair whose members are real: both eigenvalues stay
+    lam, X, eta = (np.concatenate([a, a[..., snapped]], axis=-1) for a in (lam, X, eta))
     found = X[:, lam.imag >= 0]
     lam, X, eta = _mirror(lam, X, eta, region)
     order = sort_descending(lam)
@@ -649,7 +685,7 @@ def _arnoldi(pencil: _Pencil, region, options: CEAOptions, executor=None) -> CEA
                                                                     executor)
     lam, X, eta, _ = _merge([(s.lam, s.X, s.eta) for s in shifts])
     found = X[:, lam.imag >= 0]
-    lam, X, eta = _mirror(lam, X, eta, region)
+    lam, X, eta = _mirror(lam, X, eta, open_right(region))
     order = sort_descending(lam)
     return CEAResult(lam[order], eta[order], X[:, order], found, centres, radii,
                      coverage.covered_fraction(rect, centres, radii), not gaps,
