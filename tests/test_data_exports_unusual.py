@@ -103,3 +103,21 @@ def test_time_column_in_minutes_is_never_an_ok_equation_error_fit(procedure, tmp
     assert not (table["status"] == "ok").any(), table[["status", "delta", "se_delta"]]
     for reason in table["reason"]:
         assert "the TV smoothing leaves structure in" in reason and "time column is in seconds" in reason
+
+
+def test_time_column_in_kiloseconds_fails_each_application_with_a_reason_in_words(procedure, tmp_path, capsys):
+    # sampled at 10 us by its time column: the TV smoothing's system is singular; the reason
+    # used to be "LinAlgError: 1200th leading minor not positive definite (_basic.py:1029)"
+    path, frame = procedure
+    scaled = frame.copy()
+    scaled["time"] = scaled["time"] / 1000.0
+    data = tmp_path / "kiloseconds.parquet"
+    scaled.to_parquet(data)
+    assert _fit(data, tmp_path / "out")[0] == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no usable application out of 3" in err[0]
+    table = pd.read_csv(tmp_path / "out" / "parameters.csv")
+    assert list(table["status"]) == ["failed"] * 3
+    for reason in table["reason"]:
+        assert "the TV smoothing of 'mu' is numerically singular at the sampling step 1e-05 s" in reason
+        assert "is the time column in seconds?" in reason and "leading minor" not in reason

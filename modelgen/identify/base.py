@@ -262,7 +262,12 @@ class Signals:
         key = ("tvr", column, alpha, tol)
         if key not in self._cache:
             raw = self.raw(column)
-            self._cache[key] = smooth(raw, self.dt, alpha, return_info=True, tol=tol, weights=_weights(raw))
+            try:
+                self._cache[key] = smooth(raw, self.dt, alpha, return_info=True, tol=tol, weights=_weights(raw))
+            except np.linalg.LinAlgError:
+                raise ValueError(f"the TV smoothing of {column!r} is numerically singular at the sampling step "
+                                 f"{self.dt:.3g} s with the weight {alpha:g} s^2 (is the time column in seconds? "
+                                 "else lower --alpha-mu / --alpha-T)") from None
         return self._cache[key]
 
     def quadratic(self, column: str, tau: float) -> np.ndarray:
