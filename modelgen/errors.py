@@ -25,6 +25,12 @@ class DataFileError(UserError):
     """A measurement file cannot be read or fails a file-level check."""
 
 
+class ApplicationFailure(ValueError):
+    """One application cannot be fitted, for a reason its message states in words: the
+    application is failed with that reason (no exception name, no source line) and the
+    study goes on with the others."""
+
+
 class BuildError(RuntimeError):
     """Compiling generated C code failed; carries the compiler's message."""
 

@@ -116,8 +116,10 @@ def test_time_column_in_kiloseconds_fails_each_application_with_a_reason_in_word
     assert _fit(data, tmp_path / "out")[0] == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no usable application out of 3" in err[0]
+    assert "ValueError" not in err[0] and "the TV smoothing of 'mu' is numerically singular" in err[0]
     table = pd.read_csv(tmp_path / "out" / "parameters.csv")
     assert list(table["status"]) == ["failed"] * 3
     for reason in table["reason"]:
         assert "the TV smoothing of 'mu' is numerically singular at the sampling step 1e-05 s" in reason
         assert "is the time column in seconds?" in reason and "leading minor" not in reason
+        assert not reason.startswith("ValueError") and ".py:" not in reason

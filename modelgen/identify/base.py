@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import ApplicationFailure
 from .tvr import smooth, smooth_quadratic
 
 STATUSES = ("ok", "non-identifiable", "inadmissible", "failed")
@@ -265,7 +266,7 @@ class Signals:
             try:
                 self._cache[key] = smooth(raw, self.dt, alpha, return_info=True, tol=tol, weights=_weights(raw))
             except np.linalg.LinAlgError:
-                raise ValueError(f"the TV smoothing of {column!r} is numerically singular at the sampling step "
+                raise ApplicationFailure(f"the TV smoothing of {column!r} is numerically singular at the sampling step "
                                  f"{self.dt:.3g} s with the weight {alpha:g} s^2 (is the time column in seconds? "
                                  "else lower --alpha-mu / --alpha-T)") from None
         return self._cache[key]

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from ..data.validate import READER_COLUMNS
-from ..errors import UserError
+from ..errors import ApplicationFailure, UserError
 from . import adequacy, admissible
 from .base import ApplicationFit, Estimator, FitOptions, PreparedLaw, Signals, failed, flag_bounds, prepare
 from .equation_error import BatchRefit, EquationError
@@ -239,6 +239,8 @@ def fit_application(app, law, options=None, signals: Signals | None = None) -> A
 
 
 def _exception_record(law: PreparedLaw, app_id: int, exc: Exception) -> ApplicationFit:
+    if isinstance(exc, ApplicationFailure):          # a reason in words: it is the whole reason
+        return failed(app_id, law, str(exc))
     last = traceback.extract_tb(exc.__traceback__)[-1]
     return failed(app_id, law, f"{type(exc).__name__}: {exc} ({Path(last.filename).name}:{last.lineno})")
 
