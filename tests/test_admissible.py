@@ -140,28 +140,55 @@ def test_the_constant_law_beside_it_is_still_determined(nonlaw_study):
     assert np.isfinite(r["p_stable"]["nominal"])
 
 
-@pytest.mark.slow
-def test_on_the_laws_own_data_the_verdict_is_adequate():
+def _own_data_records(duration: float):
+    """Equation-error fits of the Ostermeyer law to 4 stop brakings it generated itself
+    (``duration`` s each), their AppRecords and the generator's truth."""
     from lawdata import law_procedure
     from modelgen.identify.fit import fit_application, prepare
-    from modelgen.uq import adequacy as verdicts
     from modelgen.uq.tasks import AppRecord
 
     model = modelgen.load_model("hoffmann_ostermeyer")
     law = prepare(model.law)
     # gamma / 4: the model-unit defaults at these speeds give a coefficient of 2-4, which the
     # measured-coefficient check ([0, 2]) rightly refuses; a quarter keeps it at 0.2-1.4
-    apps, _ = law_procedure("hoffmann_ostermeyer", "stop", n_apps=4, seed=2, duration=10.0, speeds=(3.0, 8.0),
-                            nominal={"gamma": model.law.defaults["gamma"] / 4.0})
-    records = []
-    for app in apps:
-        fit = fit_application(app, law)
-        records.append(AppRecord("m", fit.application, fit.status, fit.reason, strategy=fit.strategy,
-                                 adequacy={k: v for k, v in fit.diagnostics.items() if k.startswith("adequacy_")}))
+    apps, truth = law_procedure("hoffmann_ostermeyer", "stop", n_apps=4, seed=2, duration=duration,
+                                speeds=(3.0, 8.0), nominal={"gamma": model.law.defaults["gamma"] / 4.0})
+    fits = [fit_application(app, law) for app in apps]
+    records = [AppRecord("m", f.application, f.status, f.reason, strategy=f.strategy,
+                         adequacy={k: v for k, v in f.diagnostics.items() if k.startswith("adequacy_")}) for f in fits]
+    return fits, records, truth
+
+
+@pytest.mark.slow
+def test_on_the_laws_own_data_the_verdict_is_adequate():
+    from modelgen.uq import adequacy as verdicts
+
+    _, records, _ = _own_data_records(30.0)
     usable = np.array([r.status == "ok" for r in records])
     result = verdicts.verdict(records, usable, "Ostermeyer", True)
     assert result["verdict"] == "adequate", result["reasons"]
     assert all(v > 0.9 for v in result["median"]["r2"].values())
+
+
+@pytest.mark.slow
+def test_short_stops_whose_smoothing_is_biased_are_rejected_not_fitted_wrongly(monkeypatch):
+    """10-s stops: the TV smoothing at its default weight leaves structure in raw - smoothed
+    (lag-1 correlation 0.5-0.9), so every application is rejected with that reason; with the
+    check switched off the same fits come out ok but 10-15 standard errors from the truth."""
+    from modelgen.identify import equation_error
+    from modelgen.uq import adequacy as verdicts
+
+    fits, records, _ = _own_data_records(10.0)
+    assert all(f.status != "ok" and "the TV smoothing leaves structure in" in f.reason for f in fits)
+    result = verdicts.verdict(records, np.zeros(len(records), dtype=bool), "Ostermeyer", True)
+    assert result["verdict"] == "not adequate" and "rejected" in result["reasons"][0]
+
+    monkeypatch.setattr(equation_error, "MAX_SMOOTHING_LAG1", 1.01)
+    fits, _, truth = _own_data_records(10.0)
+    assert all(f.status == "ok" for f in fits)
+    worst = [max(abs(f.params[k] - truth[k][i]) / (abs(f.params[k]) * f.diagnostics[f"rel_se_{k}"]) for k in f.params)
+             for i, f in enumerate(fits)]
+    assert min(worst) > 5.0, worst
 
 
 def test_an_application_whose_fitted_law_is_itself_unstable_is_never_counted_as_squeal():
