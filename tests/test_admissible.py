@@ -160,9 +160,13 @@ def _own_data_records(duration: float):
 
 
 @pytest.mark.slow
-def test_on_the_laws_own_data_the_verdict_is_adequate():
+def test_on_the_laws_own_data_the_verdict_is_adequate(monkeypatch):
+    """The residual check's negative control: the law's own 30-s stops, fitted with the
+    errors-in-variables check off (with it on, alpha, beta, gamma are rejected: the next test)."""
+    from modelgen.identify import equation_error
     from modelgen.uq import adequacy as verdicts
 
+    monkeypatch.setattr(equation_error, "MAX_EIV_BIAS", float("inf"))
     _, records, _ = _own_data_records(30.0)
     usable = np.array([r.status == "ok" for r in records])
     result = verdicts.verdict(records, usable, "Ostermeyer", True)
@@ -184,11 +188,44 @@ def test_short_stops_whose_smoothing_is_biased_are_rejected_not_fitted_wrongly(m
     assert result["verdict"] == "not adequate" and "rejected" in result["reasons"][0]
 
     monkeypatch.setattr(equation_error, "MAX_SMOOTHING_LAG1", 1.01)
+    monkeypatch.setattr(equation_error, "MAX_EIV_BIAS", float("inf"))
     fits, _, truth = _own_data_records(10.0)
     assert all(f.status == "ok" for f in fits)
     worst = [max(abs(f.params[k] - truth[k][i]) / (abs(f.params[k]) * f.diagnostics[f"rel_se_{k}"]) for k in f.params)
              for i, f in enumerate(fits)]
     assert min(worst) > 5.0, worst
+
+
+def _z(fit, truth, i, k):
+    return (fit.params[k] - truth[k][i]) / (abs(fit.params[k]) * fit.diagnostics[f"rel_se_{k}"])
+
+
+@pytest.mark.slow
+def test_coefficient_rate_parameters_biased_by_the_regressors_noise_are_rejected(monkeypatch):
+    """The Ostermeyer law's own 60-s stops (speeds 3-8): the coefficient stays 20-50 ppm of
+    its quasi-steady value, far inside its smoothing noise, so the regression of mu' on the
+    smoothed mu, r*mu, T_p attenuates alpha, beta, gamma (errors in variables; exact
+    derivatives change nothing, exact regressors remove it: benchmarks/bench_stop_calibration.py).
+    Without the check the fits are ok and alpha 15-30 standard errors low; the first-order
+    bias estimate has the error's sign and exceeds one standard error, and with the check on
+    those parameters are rejected with the reason, never reported."""
+    from modelgen.identify import equation_error
+
+    monkeypatch.setattr(equation_error, "MAX_EIV_BIAS", float("inf"))
+    fits, _, truth = _own_data_records(60.0)
+    mu_rate = ("alpha", "beta", "gamma")
+    for i, f in enumerate(fits):
+        z = {k: _z(f, truth, i, k) for k in mu_rate}
+        assert min(z.values()) < -4.0 and z["alpha"] < -10.0, z
+        assert all(f.diagnostics[f"eiv_bias_{k}"] < -1.0 for k in mu_rate), f.diagnostics
+        # a lower bound: the estimated bias is smaller than the error it explains
+        assert all(z[k] < f.diagnostics[f"eiv_bias_{k}"] for k in mu_rate)
+    monkeypatch.undo()
+    fits, _, truth = _own_data_records(60.0)
+    for f in fits:
+        assert f.status == "non-identifiable" and "errors in variables" in f.reason, f.reason
+        assert all(np.isnan(f.params[k]) for k in mu_rate)
+        assert np.isfinite(f.params["epsilon"])
 
 
 def test_an_application_whose_fitted_law_is_itself_unstable_is_never_counted_as_squeal():

@@ -36,6 +36,7 @@ import numpy as np
 
 from .base import Signals, prepare
 from .equation_error import EquationError
+from .fit import output_error_start
 from .least_squares import AlgebraicLeastSquares, OutputError
 
 __all__ = ["Generator", "Cell", "calibrate", "robust_sd", "applications", "TWIN_NOISE", "SENSOR_NOISE"]
@@ -164,7 +165,7 @@ def _fit(app, law, strategy: str, signals=None, weights=None):
         return AlgebraicLeastSquares(law).fit(app, signals)
     start = None
     if law.library is not None and set(law.measured_states) == set(law.states):
-        start = {k: v for k, v in EquationError(law).fit(app, signals).params_.items() if np.isfinite(v)}
+        start = output_error_start(EquationError(law).fit(app, signals))
     return OutputError(law, start=start, weights=weights).fit(app, signals)
 
 

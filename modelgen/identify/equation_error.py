@@ -30,7 +30,7 @@ from . import tvr as _tvr
 from .base import Estimator, _weights, downsample
 from .covariance import sandwich
 from .gauss_newton import correlation_time
-from .noise import equation_error_meat
+from .noise import equation_error_meat, regressor_noise_bias
 
 __all__ = ["EquationError", "ShiftedRefit", "BatchRefit"]
 
@@ -266,6 +266,15 @@ def _identifiability_sentences(lib, opts, degenerate, flat, vague, flagged, unex
 MAX_SMOOTHING_LAG1 = 0.5
 
 
+#: largest bias of a parameter from the smoothed regressors' noise (errors in variables,
+#: :func:`.noise.regressor_noise_bias`, in standard errors) the equation-error fit accepts: a
+#: bias of one standard error leaves a 95 % interval covering 83 %. The default procedure's
+#: fits reach at most 0.57 (median 0.002-0.05); the Ostermeyer law's own 30-60 s stop
+#: brakings at speeds 3-8 (a coefficient 20-50 ppm from its quasi-steady value) 2-4 in alpha,
+#: beta, gamma, whose estimates are 4-17 standard errors low
+MAX_EIV_BIAS = 1.0
+
+
 def _lag1(x: np.ndarray) -> float:
     x = x[np.isfinite(x)]
     x = x - x.mean() if x.size else x
@@ -308,12 +317,16 @@ class EquationError(Estimator):
             self.diagnostics_.update({f"{k}_{state}": v for k, v in d.items()})
         self.diagnostics_["condition_number"] = float(max(conditions))
         raw = lib.to_parameters(coefs)
-        meat = equation_error_meat(lib, values, coefs, derivs, rows, *self._noise(signals, values), signals.dt)
+        smoothers, noise = self._noise(signals, values)
+        meat = equation_error_meat(lib, values, coefs, derivs, rows, smoothers, noise, signals.dt)
         coefficient_cov = coefficient_covariance(regressions, np.flatnonzero(rows), opts.rcond, meat)
         self.likelihood_ = _coefficient_likelihood(coefs, coefficient_cov)
         full_cov, errors = _parameter_covariance(lib, coefs, coefficient_cov)
         blocked, reasons = self._identifiability(raw, errors, flagged, unexplained)
+        raw_all = raw.copy()
         raw[blocked] = np.nan
+        blocked, reasons = self._regressor_bias(coefs, raw_all, raw, errors, blocked, reasons,
+                                                (values, rows, smoothers, noise, signals.dt))
         inputs = np.array([values[name] for name in law.inputs])
         blocked, reasons = self._relaxation(raw, inputs, blocked, reasons)
         blocked, reasons = self._smoothing_residual(signals, values, observed, raw, blocked, reasons)
@@ -386,6 +399,32 @@ class EquationError(Estimator):
         for p, e in zip(self.law.library.parameters, rel):
             self.diagnostics_[f"rel_se_{p}"] = float(e)
         return rel
+
+    def _regressor_bias(self, coefs, raw_all, raw, errors, blocked, reasons, data):
+        """Reject the parameters whose bias from the smoothed regressors' noise (errors in
+        variables, :func:`.noise.regressor_noise_bias`) exceeds :data:`MAX_EIV_BIAS`
+        standard errors; each parameter's estimate in standard errors is recorded as
+        ``eiv_bias_<p>``. The rejected values stay in ``biased_start_``: a start for output
+        error (biased, not reported)."""
+        lib = self.law.library
+        values, rows, smoothers, noise, dt = data
+        biases = regressor_noise_bias(lib, values, coefs, rows, smoothers, noise, dt, self.options.rcond)
+        corrected = lib.to_parameters([c - b for c, b in zip(coefs, biases)])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            shift = (raw_all - corrected) / errors
+        for p, b in zip(lib.parameters, shift):
+            self.diagnostics_[f"eiv_bias_{p}"] = float(b)
+        drop = [i for i in range(len(lib.parameters)) if i not in blocked and abs(shift[i]) > MAX_EIV_BIAS]
+        if not drop:
+            return blocked, reasons
+        note = (f"{', '.join(lib.parameters[i] for i in drop)} rejected: the noise of the smoothed states and "
+                "inputs biases the regression (errors in variables) by "
+                + ", ".join(f"{shift[i]:+.1f}" for i in drop)
+                + " standard errors (first-order estimate, a lower bound): the law keeps the state within "
+                  "its noise of the quasi-steady value; use output error")
+        self.biased_start_ = {lib.parameters[i]: float(raw[i]) for i in drop}
+        raw[drop] = np.nan
+        return sorted(blocked + drop), reasons + [note]
 
     def _relaxation(self, raw, inputs, blocked, reasons):
         lib, sim = self.law.library, self.law.simulator

@@ -95,10 +95,16 @@ def _auto_strategy(law: PreparedLaw, unmeasured: list[str]) -> str:
     return "equation-error"
 
 
+def output_error_start(base: EquationError) -> dict:
+    """Output error's start from an equation-error fit: its finite parameters and those it
+    rejected only as biased by the regressors' noise (``biased_start_``)."""
+    start = {k: v for k, v in base.params_.items() if np.isfinite(v)}
+    return {**start, **getattr(base, "biased_start_", {})}
+
+
 def _refined(app, law, options, signals, base: EquationError) -> Estimator:
     """Output error started from the equation-error estimate; kept where it fits better."""
-    start = {k: v for k, v in base.params_.items() if np.isfinite(v)}
-    oe = OutputError(law, options, start=start).fit(app, signals)
+    oe = OutputError(law, options, start=output_error_start(base)).fit(app, signals)
     if base.status_ != "ok":
         return oe if oe.status_ == "ok" else base
     base_cost = oe.cost_at(base.params_) if hasattr(oe, "_function") else float("inf")
@@ -118,8 +124,7 @@ def estimate(app, law, options=None, signals: Signals | None = None) -> Estimato
     strategy = choose_strategy(prepared, opts)
     signals = signals if signals is not None else Signals(app)
     if strategy == "output-error" and _equation_error_possible(prepared):
-        start = EquationError(prepared, opts).fit(app, signals).params_
-        est = OutputError(prepared, opts, start={k: v for k, v in start.items() if np.isfinite(v)})
+        est = OutputError(prepared, opts, start=output_error_start(EquationError(prepared, opts).fit(app, signals)))
         est = est.fit(app, signals)
     else:
         est = STRATEGIES[strategy](prepared, opts).fit(app, signals)

@@ -16,7 +16,19 @@ the white noise of each measured column is propagated to first order:
 * with ``n_s`` white of variance ``σ_s²`` (the RMS of raw minus smoothed),
   ``meat = Σ_s σ_s² P_sᵀ P_s``, ``P_s = W_s H_s⁻¹ B_s``.
 
-One banded solve per coefficient and column (O(n) each). What it covers: the scatter from
+One banded solve per coefficient and column (O(n) each).
+
+Errors in variables. The library is evaluated on *smoothed* states and inputs, whose noise
+``δu_s`` enters the regressors too; at second order it biases the coefficients by
+``(ΘᵀΘ)⁻¹ (E[ΔΘᵀ Δu̇_j] − E[ΔΘᵀ ΔΘ] ξ_j)`` (attenuation), with ``ΔΘ = Σ_s ∂Θ/∂s ⊙ δu_s``.
+:func:`regressor_noise_bias` estimates it with the smoothed noise's variance per sample
+from a fixed set of noise draws propagated through the same linear responses. Evaluated
+at the attenuated estimate, it is a lower bound of the bias's size. It is negligible when the states move far more than
+their smoothing noise in every direction the regression uses, and dominant when a
+parameter lives in a nearly collinear direction (a fast relaxation that keeps a state
+within a fraction of its noise of its quasi-steady value).
+
+What it covers: the scatter from
 the sensor noise of states and inputs; not a model error or a sensor offset (as every
 standard error, docs/identification.md *Standard errors*).
 """
@@ -26,7 +38,7 @@ from __future__ import annotations
 import numpy as np
 from .tvr import gradient_matrix, solve_banded
 
-__all__ = ["equation_error_meat"]
+__all__ = ["equation_error_meat", "regressor_noise_bias"]
 
 
 def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.ndarray, smoothers: dict,
@@ -72,3 +84,46 @@ def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.n
             P = weights[:, None] * P
         meat += sigma * sigma * (P.T @ P)
     return meat
+
+
+#: noise draws of :func:`regressor_noise_bias` (fixed seed: the estimate is reproducible)
+BIAS_DRAWS = 16
+
+
+def regressor_noise_bias(lib, values: dict, coefs: list, rows: np.ndarray, smoothers: dict, noise: dict,
+                         dt: float, rcond: float, draws: int = BIAS_DRAWS) -> list:
+    """Per rate: the coefficients' bias (k_j,) from the smoothed regressors' noise (errors in
+    variables, module doc). Each column's noise (level ``noise``) is independent, so only
+    its smoothed variance ``v_s(t)`` and the covariance ``c_s(t)`` with its own smoothed
+    derivative enter; both are estimated over ``draws`` noise vectors propagated through the
+    column's smoother ``smoothers`` (as :func:`equation_error_meat`)."""
+    n = rows.size
+    rng = np.random.default_rng(0)
+    G = gradient_matrix(n, dt)
+    moments = {}
+    for name, (H, weights) in smoothers.items():
+        sigma = noise.get(name, 0.0)
+        if not sigma > 0 or name not in values:
+            continue
+        f = sigma * rng.standard_normal((n, draws))
+        d = solve_banded(H, f if weights is None else weights[:, None] * f)
+        moments[name] = (np.mean(d * d, axis=1)[rows], np.mean(d * (G @ d), axis=1)[rows])
+    biases = []
+    for j, state in enumerate(lib.states):
+        theta = lib.evaluate(values, j)
+        score = np.zeros(theta.shape[1])
+        for name, (var, cov) in moments.items():
+            x = values[name]
+            h = 1e-6 * max(float(np.max(np.abs(x))), 1e-300)
+            plus, minus = dict(values), dict(values)
+            plus[name], minus[name] = x + h, x - h
+            slope = ((lib.evaluate(plus, j) - lib.evaluate(minus, j)) / (2.0 * h))[rows]
+            score -= slope.T @ (var * (slope @ coefs[j]))
+            if name == state:
+                score += slope.T @ cov
+        T = theta[rows]
+        norms = np.linalg.norm(T, axis=0)
+        norms = np.where(norms > 0, norms, 1.0)
+        gram = (T / norms).T @ (T / norms)
+        biases.append(np.linalg.pinv(gram, rcond=max(rcond**2, 1e-15), hermitian=True) @ (score / norms) / norms)
+    return biases
