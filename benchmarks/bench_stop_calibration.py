@@ -10,7 +10,9 @@ Modes separate the causes:
 * ``default``  — noisy data, the default fit (the errors-in-variables check rejects the
   parameters whose estimated regressor-noise bias exceeds one standard error: NaN);
 * ``no-check`` — the same without that check (``MAX_EIV_BIAS`` infinite);
-* ``clean``    — noise-free data, the default fit (bias of the TV smoothing alone);
+* ``clean``    — noise-free data, the default fit with both checks off (the bias of the TV
+  smoothing alone; SD(z) and coverage mean nothing there: the standard errors are of the
+  smoothing residual taken as noise);
 * ``exact-x``  — noisy data; the regressors (states, inputs) replaced by the noise-free
   trajectory, the derivative TV-smoothed from the noisy data (error in the target only);
 * ``exact-dx`` — noisy data; the regressors TV-smoothed, the derivative replaced by the
@@ -64,9 +66,11 @@ def _fits(mode: str, seeds: int, duration: float, n_apps: int):
     kwargs = dict(n_apps=n_apps, duration=duration, speeds=(3.0, 8.0),
                   nominal={"gamma": model.law.defaults["gamma"] / 4.0})
     original = equation_error.EquationError._smoothed
-    limit = equation_error.MAX_EIV_BIAS
+    limit, lag1 = equation_error.MAX_EIV_BIAS, equation_error.MAX_SMOOTHING_LAG1
     if mode != "default":
         equation_error.MAX_EIV_BIAS = float("inf")
+    if mode == "clean":       # raw - smoothed is then the smoothing's bias alone, not noise
+        equation_error.MAX_SMOOTHING_LAG1 = 1.01
     if mode in ("exact-x", "exact-dx"):
         equation_error.EquationError._smoothed = _replaced(original, mode)
     rows = []
@@ -81,7 +85,7 @@ def _fits(mode: str, seeds: int, duration: float, n_apps: int):
                 rows.append((seed, fit, {k: truth[k][i] for k in truth}))
     finally:
         equation_error.EquationError._smoothed = original
-        equation_error.MAX_EIV_BIAS = limit
+        equation_error.MAX_EIV_BIAS, equation_error.MAX_SMOOTHING_LAG1 = limit, lag1
     return rows
 
 
