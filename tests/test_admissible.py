@@ -210,3 +210,90 @@ def test_an_application_whose_fitted_law_is_itself_unstable_is_never_counted_as_
     assert records[0].status == "ok" and out[0] == nominal[0]
     assert records[1].status == "inadmissible" and np.isnan(out[1]) and np.isnan(values[1, 0])
     assert "the fitted law itself is unstable" in records[1].reason and "not brake squeal" in records[1].reason
+
+
+FE_COULOMB = ROOT / "tests" / "data" / "fe_hoffmann" / "hoffmann_matrix_coulomb.toml"
+
+
+def test_a_negative_coefficient_given_to_cea_is_refused_in_one_line_naming_the_option():
+    import subprocess
+    import sys
+
+    def cea(*args):
+        return subprocess.run([sys.executable, "-m", "modelgen", "cea", str(FE_COULOMB), *args],
+                              capture_output=True, text=True, timeout=300)
+
+    result = cea("--set", "mu=-0.3")
+    assert result.returncode == 2, result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "--set mu=-0.3" in lines[0] and "mu = -0.3 < 0" in lines[0], result.stderr
+    assert not result.stdout
+    assert cea("--set", "mu=0.3", "--format", "json").returncode == 0
+    run = subprocess.run([sys.executable, "-m", "modelgen", "run", "--models", str(FE_COULOMB), "--set", "mu=-0.3",
+                          "--out", "never-written"], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 2 and run.stderr.count("\n") == 1 and "--set mu=-0.3" in run.stderr, run.stderr
+    assert "mu = -0.3 < 0" in run.stderr
+
+
+def test_a_matrix_model_never_evaluates_a_negative_coefficient_as_a_brake():
+    model = modelgen.load_model(str(FE_COULOMB))
+    ev = model.evaluator("sparse")
+    valid, reason = ev.validity({"mu": np.array([0.3, -0.3])})
+    assert valid.tolist() == [True, False]
+    assert reason[0] == "" and "admissible region (mu = -0.3 < 0)" in reason[1]
+    values = ev.max_real({"mu": np.array([0.3, -0.3])})
+    assert np.isfinite(values[0]) and np.isnan(values[1])
+
+
+def test_a_fitted_or_sampled_coefficient_outside_the_region_is_flagged_not_evaluated():
+    from modelgen.uq import study
+    from modelgen.uq.tasks import AppRecord
+
+    law = modelgen.load_model("hoffmann_coulomb").law
+    records = [AppRecord("hoffmann_coulomb", 1, "ok", "", params={"mu": 0.4}),
+               AppRecord("hoffmann_coulomb", 2, "ok", "", params={"mu": -0.05}),
+               AppRecord("hoffmann_coulomb", 3, "failed", "no data", params={"mu": -1.0})]
+    study._mark_outside_region(law, records, ("mu",))
+    assert [r.status for r in records] == ["ok", "inadmissible", "failed"]
+    assert "mu = -0.05 < 0" in records[1].reason and "not evaluated as a brake" in records[1].reason
+    assert records[2].reason == "no data"
+
+
+def test_the_outside_phrases_follow_bounds_and_conditions_per_set(tmp_path):
+    law = _law(tmp_path, """
+        [admissible]
+        bounds = { kr = [0.0, inf] }
+        [[admissible.conditions]]
+        condition = "cr < 10*kr"
+        reason = "cubic rate far above the linear one"
+        """)
+    out = admissible.outside(law, {"kr": np.array([2.0, -1.0, 3.0]), "cr": np.array([5.0, 5.0, 40.0])})
+    assert out == ["", "kr = -1 < 0", "cubic rate far above the linear one"]
+    assert admissible.outside(law, {"kr": 2.0}) == [""]
+    # in model units only the signs are checked (finite bounds and conditions are in the law's units)
+    assert admissible.outside(law, {"kr": np.array([-1.0, 3.0]), "cr": np.array([5.0, 40.0])},
+                              signs_only=True) == ["kr = -1 < 0", ""]
+
+
+def test_the_shipped_laws_bounds_are_the_ones_the_docs_list():
+    from modelgen.symbolic.spec import read_law
+
+    bounds = {name: read_law(ROOT / "modelgen" / "models" / f"{name}.toml").admissible.bounds
+              for name in ("coulomb", "stribeck", "ostermeyer", "ratestate")}
+    assert bounds["coulomb"] == {"mu": (0.0, np.inf)} or bounds["coulomb"] == {"mu": [0.0, np.inf]}
+    assert set(bounds["ratestate"]) == {"mu_0", "a", "D_c", "v_0"}      # b may be negative
+    docs = (ROOT / "docs" / "model-files.md").read_text(encoding="utf-8")
+    assert "rate-and-state `mu_0, a, D_c, v_0 ≥ 0`" in docs and "Coulomb `mu ≥ 0`" in docs
+
+
+def test_a_symbolic_models_band_point_of_the_wrong_sign_is_not_evaluated_as_a_brake():
+    from modelgen.uq import study
+
+    model = modelgen.load_model("hoffmann_coulomb")
+    ev = model.evaluator("auto")
+    assert np.all(np.isfinite(ev.max_real({"mu": np.array([0.4, -0.3])})))   # the evaluator alone computes it
+    step = study._EvaluatorStep(ev, "auto", model.law)
+    values = step.max_real({"mu": np.array([0.4, -0.3])})
+    assert np.isfinite(values[0]) and np.isnan(values[1])
+    reasons = step.reasons({"mu": np.array([0.4, -0.3])})
+    assert reasons[0] == "" and "admissible region (mu = -0.3 < 0)" in reasons[1]

@@ -62,6 +62,9 @@ def command(model, assignments, region, per_shift, max_shifts, fmt, workers, sch
     from ..runtime.executor import make_executor
 
     params = parse_assignments(assignments)
+    from ..identify.admissible import refuse_given
+
+    refuse_given(loaded.law, params, "--set")
     with make_executor(workers, scheduler) as executor:
         options = CEAOptions(per_shift=per_shift, max_shifts=max_shifts, max_per_shift=max(200, per_shift),
                              batch=batch or max(int(executor.workers), 1))

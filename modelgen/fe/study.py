@@ -118,6 +118,8 @@ def check_options(models: dict, options: FEStudyOptions) -> None:
             if not matrix:
                 raise UserError(f"{option} {pname}: applies to matrix (FE) models; --models names none")
             if not any(pname in operating_names(m) for m in matrix.values()):
+                if option == "--set":
+                    _refuse_inadmissible(matrix, pname, names[pname])
                 known = sorted({p for m in matrix.values() for p in operating_names(m)})
                 raise UserError(f"{option} {pname}: not a mechanics parameter of any matrix model of the study "
                                 f"(they have: {', '.join(known)})")
@@ -128,6 +130,15 @@ def check_options(models: dict, options: FEStudyOptions) -> None:
         if options.region is None and m.region is None:
             raise UserError(f"matrix model {name!r} declares no [analysis] region: the study does not know which "
                             "eigenvalues decide stability", source=str(m.spec.mechanics.path))
+
+
+def _refuse_inadmissible(matrix: dict, pname: str, value: float) -> None:
+    """A law parameter given with ``--set`` outside its law's admissible region is refused
+    for that (one line), before it is refused for not being a mechanics parameter."""
+    from ..identify import admissible
+
+    for m in matrix.values():
+        admissible.refuse_given(m.law, {pname: value}, "--set")
 
 
 #: coefficients of friction tried by :func:`check_operating` (the reader's physical range)

@@ -37,6 +37,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import ModelFileError
+from ..identify import admissible
 from .law import LinearisedLaw
 from .matrices import read_matrix, symmetry_defect
 from .scalars import ScalarFunctions
@@ -146,6 +147,8 @@ class MatrixSystem:
         pm, q = P[self.mech_rows], P[self.law_rows]
         n = P.shape[1]
         reason = np.full(n, "", dtype=object)
+        outside = admissible.outside(self.law.symbolic, dict(zip(self.law.parameter_names, q)), signs_only=True)
+        reason[:] = [f"outside the friction law's admissible region ({why})" if why else "" for why in outside]
         if not self.coupled:
             mu = self.law.coefficient(q, np.zeros((self.law.n_inputs, n)))
             contact = self.scalars.contact_values(pm, mu)

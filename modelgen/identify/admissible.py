@@ -131,3 +131,49 @@ def project(law, params: dict) -> dict:
         if not (math.isfinite(value) and lo <= value <= hi):
             out[name] = law.defaults.get(name, value)
     return out
+
+
+def outside(law, params: dict, signs_only: bool = False) -> list[str]:
+    """What the law parameters ``params`` (name -> float or (N,), the law's units) break of
+    the law's declared bounds and conditions, per set: a list of N phrases ("" inside; the
+    relax check needs an operating point and is not made here). Parameters not given are
+    the law's defaults. ``signs_only``: only bounds at 0 (a parameter's sign), which hold in
+    model units as in the law's since the similarity factors are positive — for values
+    given in model units."""
+    spec = getattr(law, "admissible", None) or {}
+    names = [str(s) for s in law.params]
+    n = max([np.size(v) for v in params.values()] or [1])
+    values = {k: np.broadcast_to(np.asarray(params.get(k, law.defaults.get(k, np.nan)), dtype=np.float64), (n,))
+              for k in names}
+    out = np.full(n, "", dtype=object)
+    for name, (lo, hi) in spec.get("bounds", {}).items():
+        value = values.get(name)
+        if value is None or (signs_only and 0.0 not in (lo, hi)):
+            continue
+        for i in np.flatnonzero((out == "") & (value < lo)):
+            out[i] = f"{name} = {value[i]:.4g} < {lo:g}"
+        for i in np.flatnonzero((out == "") & (value > hi)):
+            out[i] = f"{name} = {value[i]:.4g} > {hi:g}"
+    if spec.get("conditions") and not signs_only:
+        conditions, _, _ = _functions(law)
+        for reason, fn in conditions:
+            with np.errstate(all="ignore"):
+                held = np.broadcast_to(np.asarray(fn(*[values[k] for k in names]), dtype=np.float64), (n,))
+            out[(out == "") & ~(held > 0) & np.all([np.isfinite(values[k]) for k in names], axis=0)] = reason
+    return [str(x) for x in out]
+
+
+def refuse_given(law, given: dict, option: str = "--set") -> None:
+    """Refuse user-given law parameter values (name -> float, model units) of the wrong sign
+    for the law's declared admissible bounds: one line naming ``option`` and the parameter
+    (a UserError, exit 2)."""
+    from ..errors import UserError
+
+    mine = {k: float(v) for k, v in given.items() if k in {str(s) for s in law.params}}
+    if not mine:
+        return
+    why = outside(law, mine, signs_only=True)[0]
+    if why:
+        name = why.split(" ", 1)[0] if why.split(" ", 1)[0] in mine else next(iter(mine))
+        raise UserError(f"{option} {name}={mine[name]:g}: outside the admissible region of the friction law "
+                        f"{law.name!r} ({why}); the law file's [admissible] declares where it is physical")

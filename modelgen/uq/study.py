@@ -154,19 +154,35 @@ def _model_units(law, params: dict, s) -> dict:
 class _EvaluatorStep:
     """The stability step of a symbolic model: max Re from its generated evaluator."""
 
-    def __init__(self, evaluator, backend: str):
-        self.evaluator, self.backend = evaluator, backend
+    def __init__(self, evaluator, backend: str, law=None):
+        self.evaluator, self.backend, self.law = evaluator, backend, law
+
+    def _outside(self, params: dict) -> np.ndarray:
+        """Per set: why its law parameters (model units) have the wrong sign for the law's
+        admissible bounds, "" where they do not (no law given: "")."""
+        from ..identify import admissible
+
+        n = len(next(iter(params.values())))
+        if self.law is None or not admissible.declared(self.law):
+            return np.full(n, "", dtype=object)
+        return np.asarray(admissible.outside(self.law, params, signs_only=True), dtype=object)
 
     def max_real(self, params: dict, applications=None, nominal=None) -> np.ndarray:
-        """max Re (N,) for law parameters name -> (N,) at default mechanics; NaN where invalid."""
+        """max Re (N,) for law parameters name -> (N,) at default mechanics; NaN where invalid
+        or outside the law's admissible signs (never evaluated as a brake)."""
         n = len(next(iter(params.values())))
         if n == 0:
             return np.empty(0)
-        return np.asarray(self.evaluator.max_real(params), dtype=np.float64).reshape(n)
+        values = np.asarray(self.evaluator.max_real(params), dtype=np.float64).reshape(n).copy()
+        values[self._outside(params) != ""] = np.nan
+        return values
 
     def reasons(self, params: dict, applications=None) -> np.ndarray:
         _, reason = self.evaluator.validity(params)
-        return np.asarray(reason, dtype=object)
+        reason = np.asarray(reason, dtype=object).copy()
+        outside = self._outside(params)
+        reason[outside != ""] = [f"outside the law's admissible region ({why})" for why in outside[outside != ""]]
+        return reason
 
     def describe(self) -> str:
         return str(getattr(self.evaluator, "backend", self.backend))
@@ -177,7 +193,7 @@ def stability_step(model, evaluator, opts: StudyOptions, executor: Executor, sta
     """The step that evaluates max Re for a loaded ``model``: a symbolic model's generated
     ``evaluator`` (its ``state_matrix`` gives the law's own block); a matrix (FE) model
     registers its own (:func:`_fe_stability_step`)."""
-    return _EvaluatorStep(evaluator, opts.backend)
+    return _EvaluatorStep(evaluator, opts.backend, law_of(model))
 
 
 @stability_step.register
@@ -212,6 +228,7 @@ def _analyse(model, records: list[AppRecord], opts: StudyOptions, s, step) -> Mo
     n, P = len(records), len(grid)
     scale = np.broadcast_to(np.asarray(1.0 if s is None else s, dtype=np.float64), (n,)).copy()
     _mark_without_scale(records, scale)
+    _mark_outside_region(law, records, names)
     ok = np.array([r.usable for r in records], dtype=bool)
     idx = np.flatnonzero(ok)
     raw = _grid_parameters(records, idx, P, names)
@@ -230,6 +247,22 @@ def _analyse(model, records: list[AppRecord], opts: StudyOptions, s, step) -> Mo
                       output_units={k: law.units.get(k, "") for k in law.bands}, scale=scale,
                       fe=step if hasattr(step, "summary") else None, model=model,
                       evaluator=getattr(step, "evaluator", None))
+
+
+def _mark_outside_region(law, records: list[AppRecord], names: tuple[str, ...]) -> None:
+    """A usable application whose nominal law parameters (fitted, borrowed or sampled) lie
+    outside the law's declared admissible region (bounds, conditions) is ``inadmissible``
+    with the reason, never evaluated as a brake (in place)."""
+    from ..identify import admissible
+
+    idx = [i for i, r in enumerate(records) if r.usable]
+    if not idx or not admissible.declared(law):
+        return
+    params = {k: np.array([float(records[i].params.get(k, np.nan)) for i in idx]) for k in names}
+    for i, why in zip(idx, admissible.outside(law, params)):
+        if why:
+            records[i].status, records[i].borrowed = "inadmissible", ()
+            records[i].reason = f"outside the law's admissible region ({why}): not evaluated as a brake"
 
 
 def _grid_parameters(records: list[AppRecord], idx: np.ndarray, P: int, names: tuple[str, ...]) -> np.ndarray:
