@@ -178,7 +178,7 @@ def _echo_results(summary: dict, out_dir, seconds: float) -> None:
             click.echo(f"{name}: P(stable) = {p['nominal']:.4f}  [{p['min']:.4f}, {p['max']:.4f}] (alpha = 0), "
                        f"{100 * ci['level']:.0f} % CI {ci['lo']:.4f}..{ci['hi']:.4f} "
                        f"({ci['from']}; bootstrap block {r['bootstrap']['block_length']:g}, {_sequence_note(ci)}), "
-                       f"{r['n_applications']} applications, {r['n_failed']} excluded")
+                       f"{r['n_applications']} applications, {r['n_failed']} excluded{_reduced_note(r)}")
         given_data = r.get("pooling", {}).get("p_stable")
         if given_data and given_data.get("expected") is not None and "lo" in given_data:
             click.echo(f"{name}: P(stable | data) = {given_data['expected']:.4f}, "
@@ -192,6 +192,16 @@ def _echo_results(summary: dict, out_dir, seconds: float) -> None:
         click.echo("data: the built-in synthetic procedure (demonstration numbers, not a measurement; "
                    "give yours with --data)")
     click.echo(f"report: {out_dir}/report.html  ({seconds:.1f} s)")
+
+
+def _reduced_note(r: dict) -> str:
+    """For a matrix model evaluated on a reduced model without held-back full solves: that
+    the reduced model's error is not measured (P(stable) rests on it unchecked)."""
+    reduced = (r.get("fe") or {}).get("reduced")
+    if not reduced or reduced.get("purpose") != "every set of the study" or (reduced.get("check") or {}).get("points"):
+        return ""
+    return ("; on the reduced model, whose error is not measured (--fe-checks 0: no held-back full solves; "
+            "use --fe-checks N or --fe-solver full)")
 
 
 def _sequence_note(ci: dict) -> str:
