@@ -249,3 +249,56 @@ def test_output_error_refinement_never_worsens_the_simulation(prepared):
     refined = fit_application(app, prepared, {"refine": True})
     assert refined.diagnostics["output_error_cost"] <= refined.diagnostics["equation_error_cost"]
     assert refined.diagnostics["rmse_sim_mu"] <= base.diagnostics["rmse_sim_mu"] * (1 + 1e-9)
+
+
+def test_an_output_error_fit_whose_trial_steps_overflow_warns_nothing_and_fails_in_words(capfd, recwarn):
+    """Ostermeyer 10-s stop brakings with a quarter of the default gamma: the output-error
+    simulation from the start diverges (residuals of ~1e154 and beyond); such a point is a
+    rejected step, and a fit left without a finite point is failed with the reason."""
+    import warnings
+
+    from lawdata import law_procedure
+    from modelgen.identify.fit import FitOptions
+
+    model = modelgen.load_model("hoffmann_ostermeyer")
+    apps, _ = law_procedure("hoffmann_ostermeyer", "stop", n_apps=4, seed=2, duration=10.0, speeds=(3.0, 8.0),
+                            nominal={"gamma": model.law.defaults["gamma"] / 4})
+    prep = prepare(model.law)
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        fits = [fit_application(app, prep, FitOptions(strategy="output-error")) for app in apps]
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)], [str(w.message) for w in recwarn]
+    captured = capfd.readouterr()
+    assert "overflow" not in captured.err and "RuntimeWarning" not in captured.err, captured.err
+    failed = [f for f in fits if f.status == "failed"]
+    assert failed, [f.status for f in fits]
+    for f in failed:
+        assert "overflow" in f.reason or "diverged" in f.reason or "not finite" in f.reason, f.reason
+    for f in fits:   # never a finite-looking verdict on non-finite numbers
+        assert f.status != "ok" or all(np.isfinite(v) for v in f.params.values())
+
+
+def test_the_damped_step_rejects_a_trial_whose_cost_overflows():
+    """A residual that overflows away from the minimum: the loop raises its damping and
+    still reaches the minimum, silently."""
+    import warnings
+
+    from modelgen.identify import gauss_newton
+
+    def fun(theta):
+        x = theta[0]
+        with np.errstate(over="ignore"):
+            big = np.exp(np.float64(400.0) * (x - 1.5)) if x > 1.5 else 0.0
+        r = np.array([x - 1.0 + big, 0.1 * (x - 1.0)])
+        J = np.array([[1.0 + 400.0 * big], [0.1]])
+        return r, J
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sol = gauss_newton.solve(fun, np.array([1.4]), step=lambda r, J, lam: np.array([10.0]) / (1.0 + lam)
+                                 if lam < 1.0 else gauss_newton.marquardt_step(r, J, lam))
+    assert np.isfinite(sol.cost) and abs(sol.theta[0] - 1.0) < 1e-6, sol
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        start = gauss_newton.solve(fun, np.array([3.0]))
+    assert start.converged is False and "overflow" in start.message and start.cost == np.inf

@@ -43,6 +43,19 @@ def _finite(r, J) -> bool:
     return bool(np.all(np.isfinite(r)) and finite_J)
 
 
+def _usable_cost(r, J) -> float:
+    """The cost ½ r·r of a point, or inf where the point cannot be iterated from: r or J not
+    finite, ½ r·r overflowing, or (dense J) the normal equations ``JᵀJ``, ``Jᵀr`` overflowing
+    (their entries are bounded by ‖J‖²_F and ‖J‖_F‖r‖, computed here in O(m k))."""
+    if not _finite(r, J):
+        return float("inf")
+    with np.errstate(over="ignore", invalid="ignore"):   # a point far out: inf, rejected
+        cost = 0.5 * float(r @ r)
+        if isinstance(J, np.ndarray) and J.size and not np.isfinite(float(np.sum(J * J)) * max(2.0 * cost, 1.0)):
+            return float("inf")
+    return cost
+
+
 def marquardt_step(r: np.ndarray, J: np.ndarray, lam: float) -> np.ndarray:
     """The damped Gauss–Newton step (k,): ``(JᵀJ + λ diag(JᵀJ)) δ = −Jᵀr`` (dense)."""
     g = J.T @ r
@@ -67,34 +80,52 @@ def solve(fun, theta0, lower=None, upper=None, max_iter: int = 50, tol: float = 
     r, J = fun(theta)
     if not _finite(r, J):
         return Solution(theta, r, J, float("inf"), 0, False, "the residual is not finite at the start")
-    cost = 0.5 * float(r @ r)
+    cost = _usable_cost(r, J)
+    if not np.isfinite(cost):
+        return Solution(theta, r, J, float("inf"), 0, False, "the residual's sum of squares or its normal equations "
+                                                             "overflow in double precision at the start")
     lam = lam0
     for it in range(1, max_iter + 1):
-        improved = False
-        for _ in range(12):
-            try:
-                delta = step(r, J, lam)
-            except np.linalg.LinAlgError:
-                lam *= 10.0
-                continue
-            trial = np.clip(theta + delta, lo, hi)
-            r_t, J_t = fun(trial)
-            if _finite(r_t, J_t):
-                with np.errstate(over="ignore"):   # a trial far out: inf cost, rejected
-                    cost_t = 0.5 * float(r_t @ r_t)
-                if cost_t < cost:
-                    change = np.max(np.abs(trial - theta) / (np.abs(theta) + 1e-8))
-                    reduction = (cost - cost_t) / max(cost, 1e-300)
-                    theta, r, J, cost = trial, r_t, J_t, cost_t
-                    lam = max(lam / 3.0, 1e-12)
-                    improved = True
-                    if reduction < tol or change < 1e-9:
-                        return Solution(theta, r, J, cost, it, True, "converged")
-                    break
-            lam *= 10.0
-        if not improved:
+        accepted, lam, diverged = _damped_step(fun, step, theta, r, J, cost, lam, lo, hi)
+        if accepted is None:
+            if diverged:
+                return Solution(theta, r, J, cost, it, True, "no further decrease: every trial step diverged "
+                                                             "(residuals or normal equations not finite there)")
             return Solution(theta, r, J, cost, it, True, "no further decrease (local minimum)")
+        trial, r_t, J_t, cost_t = accepted
+        change = np.max(np.abs(trial - theta) / (np.abs(theta) + 1e-8))
+        reduction = (cost - cost_t) / max(cost, 1e-300)
+        theta, r, J, cost = trial, r_t, J_t, cost_t
+        if reduction < tol or change < 1e-9:
+            return Solution(theta, r, J, cost, it, True, "converged")
     return Solution(theta, r, J, cost, max_iter, False, f"stopped after {max_iter} iterations")
+
+
+def _damped_step(fun, step, theta, r, J, cost, lam, lo, hi):
+    """One Levenberg–Marquardt iteration: up to 12 damped trials from ``theta``; a trial is
+    taken when its cost is finite and lower (λ shrinks), else rejected (λ grows), a trial
+    whose step or point is not finite like any other. Returns ``((trial, r, J, cost) or
+    None, λ, whether every trial diverged)``."""
+    diverged = 0
+    for _ in range(12):
+        try:
+            with np.errstate(over="ignore", invalid="ignore"):
+                delta = step(r, J, lam)
+        except np.linalg.LinAlgError:
+            lam *= 10.0
+            continue
+        if not np.all(np.isfinite(delta)):
+            diverged += 1
+            lam *= 10.0
+            continue
+        trial = np.clip(theta + delta, lo, hi)
+        r_t, J_t = fun(trial)
+        cost_t = _usable_cost(r_t, J_t)
+        if cost_t < cost:
+            return (trial, r_t, J_t, cost_t), max(lam / 3.0, 1e-12), False
+        diverged += not np.isfinite(cost_t)
+        lam *= 10.0
+    return None, lam, diverged == 12
 
 
 def correlation_time(e: np.ndarray) -> float:
