@@ -123,3 +123,58 @@ def test_time_column_in_kiloseconds_fails_each_application_with_a_reason_in_word
         assert "the TV smoothing of 'mu' is numerically singular at the sampling step 1e-05 s" in reason
         assert "is the time column in seconds?" in reason and "leading minor" not in reason
         assert not reason.startswith("ValueError") and ".py:" not in reason
+
+
+def _ar1(rng, n, phi):
+    white = rng.standard_normal(n + 200)
+    out = np.empty_like(white)
+    out[0] = white[0]
+    for i in range(1, white.size):
+        out[i] = phi * out[i - 1] + white[i]
+    return out[200:]
+
+
+def test_noise_coloured_by_an_anti_aliasing_filter_is_not_taken_for_smoothing_bias(tmp_path, monkeypatch):
+    # a 1 kHz rig whose sensor noise is AR(1) with phi = 0.8 (same variance as the synthetic
+    # white noise): raw - smoothed has lag-1 correlation 0.8 because the noise has. The
+    # smoothing check used to refuse every application
+    from modelgen.identify import equation_error
+
+    path = tmp_path / "rig.parquet"
+    assert main(["data", "synth", "--out", str(path), "--applications", "3", "--seed", "4", "--duration", "15",
+                 "--rate", "1000", "--no-model-error", "--artefacts", "none"]) == 0
+    frame, truth = pd.read_parquet(path), pd.read_parquet(tmp_path / "rig.truth.parquet")
+    rng = np.random.default_rng(7)
+    for column in ("mu", "temperature"):
+        for rows in frame.groupby("application").groups.values():
+            noise = frame.loc[rows, column].to_numpy() - truth.loc[rows, column].to_numpy()
+            coloured = _ar1(rng, len(rows), 0.8)
+            frame.loc[rows, column] = truth.loc[rows, column].to_numpy() + coloured / coloured.std() * noise.std()
+    data = tmp_path / "coloured.parquet"
+    frame.to_parquet(data)
+    assert _fit(data, tmp_path / "out")[0] == 0
+    table = pd.read_csv(tmp_path / "out" / "parameters.csv")
+    assert not table["reason"].astype(str).str.contains("TV smoothing").any(), table["reason"]
+    ok = table[table.status == "ok"]
+    assert len(ok) >= 2
+    params = ["alpha", "beta", "gamma", "delta", "epsilon", "T0"]
+    first = truth.groupby("application")[params].first()
+    z = np.concatenate([(ok[p] - first.loc[ok.application, p].to_numpy()) / ok[f"se_{p}"] for p in params])
+    # the standard errors take the noise as white: too small by about 2 for phi = 0.8
+    assert np.median(np.abs(z[np.isfinite(z)])) < 3, z
+    # the residual is as correlated as before: the former fixed limit refuses every application
+    monkeypatch.setattr(equation_error, "NOISE_LAG1_MARGIN", -1.0)
+    assert _fit(data, tmp_path / "fixed")[0] == 0
+    fixed = pd.read_csv(tmp_path / "fixed" / "parameters.csv")
+    assert fixed["reason"].astype(str).str.contains("the TV smoothing leaves structure in").all()
+
+
+@pytest.mark.parametrize("phi", [0.0, 0.3, 0.6, 0.8])
+def test_the_noise_colour_is_read_from_second_differences_whatever_the_slow_signal(phi):
+    from modelgen.identify.equation_error import _noise_lag1
+
+    t = np.arange(50000) * 1e-3
+    slow = 50.0 * np.sin(0.5 * t) + 20.0 * t       # 50 times the noise, varying over seconds
+    for seed in range(3):
+        noise = _ar1(np.random.default_rng(seed), t.size, phi)
+        assert abs(_noise_lag1(noise + slow) - phi) < 0.05

@@ -265,12 +265,28 @@ def _identifiability_sentences(lib, opts, degenerate, flat, vague, flagged, unex
 #: 0.68 ... 0.97 in the worse-smoothed output of every application
 MAX_SMOOTHING_LAG1 = 0.5
 
+#: coloured sensor noise (an anti-aliasing filter) passes the check when ``raw - smoothed``
+#: is no more correlated than the noise itself (:func:`_noise_lag1`) plus this margin
+NOISE_LAG1_MARGIN = 0.2
+
 
 def _lag1(x: np.ndarray) -> float:
     x = x[np.isfinite(x)]
     x = x - x.mean() if x.size else x
     power = float(np.dot(x, x))
     return float(np.dot(x[1:], x[:-1]) / power) if x.size > 2 and power > 0 else 0.0
+
+
+def _noise_lag1(raw: np.ndarray) -> float:
+    """The lag-1 correlation φ of the sensor noise of ``raw``, read from its second
+    differences, which a slow signal hardly enters (first differences do: a temperature
+    ramp of 10-s stops at 100 Hz dominates them). For AR(1) noise of lag-1 correlation φ,
+    ``ρ = corr(Δ²e_t, Δ²e_t-1) = (φ² - 3φ + 4) / (2(φ - 3))``: -2/3 for white noise, -1/2
+    as φ -> 1; inverted here (ρ clipped to that range). Independent of the time column and
+    of the smoothing weight, so a smoother that removes real dynamics is still told apart."""
+    rho = min(max(_lag1(np.diff(raw, 2)), -2.0 / 3.0), -0.5)
+    b = 3.0 + 2.0 * rho
+    return float(np.clip(0.5 * (b - np.sqrt(max(b * b - 4.0 * (4.0 + 6.0 * rho), 0.0))), 0.0, 1.0))
 
 
 class EquationError(Estimator):
@@ -407,25 +423,30 @@ class EquationError(Estimator):
 
     def _smoothing_residual(self, signals, values, observed, raw, blocked, reasons):
         """Reject the rates of every state whose TV smoothing leaves structure in ``raw -
-        smoothed`` (lag-1 correlation above :data:`MAX_SMOOTHING_LAG1`; white sensor noise
-        gives about 0). The derivative is then biased and the covariance, which takes that
-        residual as white noise, far too small: the TVR weight (s^2) is long against the
-        record's own time scale (a time column in minutes, a record of fast dynamics)."""
+        smoothed`` (lag-1 correlation above :data:`MAX_SMOOTHING_LAG1`, white sensor noise
+        gives about 0, and above the noise's own lag-1 correlation read from the raw second
+        differences plus :data:`NOISE_LAG1_MARGIN`: coloured noise is no bias). The
+        derivative is then biased and the covariance, which takes that residual as white
+        noise, far too small: the TVR weight (s^2) is long against the record's own time
+        scale (a time column in minutes, a record of fast dynamics)."""
         lib, opts = self.law.library, self.options
         coefficient_column = self.coefficient_column()
         smeared = {}
         for j, state in enumerate(lib.states):
             column = self.law.column(state)
-            correlation = _lag1(signals.raw(column)[observed] - values[state][observed])
-            if correlation > MAX_SMOOTHING_LAG1:
-                smeared[j] = (column, correlation, opts.alpha_mu if column == coefficient_column else opts.alpha_T)
+            f = signals.raw(column)[observed]
+            correlation = _lag1(f - values[state][observed])
+            noise = _noise_lag1(f)
+            if correlation > max(MAX_SMOOTHING_LAG1, noise + NOISE_LAG1_MARGIN):
+                alpha = opts.alpha_mu if column == coefficient_column else opts.alpha_T
+                smeared[j] = (column, correlation, noise, alpha)
         if not smeared:
             return blocked, reasons
         deps = lib.depends_on()
         drop = [i for i, p in enumerate(lib.parameters) if i not in blocked and any(j in smeared for j, _ in deps[p])]
         note = (f"{', '.join(lib.parameters[i] for i in drop) or 'the fit'} rejected: the TV smoothing leaves "
-                + ", ".join(f"structure in {column!r} (lag-1 correlation {c:.2f} of raw - smoothed; white noise: "
-                            f"about 0) at the weight {a:g} s^2" for column, c, a in smeared.values())
+                + ", ".join(f"structure in {column!r} (lag-1 correlation {c:.2f} of raw - smoothed; its noise: "
+                            f"{nc:.2f}) at the weight {a:g} s^2" for column, c, nc, a in smeared.values())
                 + f", long against the record's time scale (sampling step {signals.dt:.3g} s): lower --alpha-mu / "
                   "--alpha-T, or check that the time column is in seconds")
         raw[drop] = np.nan
