@@ -160,8 +160,10 @@ def test_noise_coloured_by_an_anti_aliasing_filter_is_not_taken_for_smoothing_bi
     params = ["alpha", "beta", "gamma", "delta", "epsilon", "T0"]
     first = truth.groupby("application")[params].first()
     z = np.concatenate([(ok[p] - first.loc[ok.application, p].to_numpy()) / ok[f"se_{p}"] for p in params])
-    # the standard errors take the noise as white: too small by about 2 for phi = 0.8
-    assert np.median(np.abs(z[np.isfinite(z)])) < 3, z
+    # the standard errors take the noise as AR(1): with it white they were about 2 times too
+    # small (median |z| 2.7, a third beyond 3)
+    z = z[np.isfinite(z)]
+    assert np.median(np.abs(z)) < 1.2 and np.mean(np.abs(z) < 3) > 0.85, z
     # the residual is as correlated as before: the former fixed limit refuses every application
     monkeypatch.setattr(equation_error, "NOISE_LAG1_MARGIN", -1.0)
     assert _fit(data, tmp_path / "fixed")[0] == 0
@@ -178,3 +180,13 @@ def test_the_noise_colour_is_read_from_second_differences_whatever_the_slow_sign
     for seed in range(3):
         noise = _ar1(np.random.default_rng(seed), t.size, phi)
         assert abs(_noise_lag1(noise + slow) - phi) < 0.05
+
+
+def test_the_covariance_of_ar1_noise_is_one_backward_recursion():
+    from modelgen.identify.noise import coloured
+
+    rng = np.random.default_rng(1)
+    P, phi = rng.standard_normal((300, 3)), 0.7
+    sigma = phi ** np.abs(np.subtract.outer(np.arange(300), np.arange(300)))
+    Q = coloured(P, phi)
+    np.testing.assert_allclose(Q.T @ Q, P.T @ sigma @ P, rtol=1e-10, atol=1e-10)

@@ -269,6 +269,11 @@ MAX_SMOOTHING_LAG1 = 0.5
 #: is no more correlated than the noise itself (:func:`_noise_lag1`) plus this margin
 NOISE_LAG1_MARGIN = 0.2
 
+#: the noise of a column is taken as AR(1) in the covariance when its lag-1 correlation
+#: (:func:`_noise_lag1`) exceeds this; white noise gives 0.00-0.07 on the synthetic
+#: procedure at 100 Hz (standard error of the estimate about 0.09 at 1500 samples)
+MIN_NOISE_COLOUR = 0.3
+
 
 def _lag1(x: np.ndarray) -> float:
     x = x[np.isfinite(x)]
@@ -324,7 +329,8 @@ class EquationError(Estimator):
             self.diagnostics_.update({f"{k}_{state}": v for k, v in d.items()})
         self.diagnostics_["condition_number"] = float(max(conditions))
         raw = lib.to_parameters(coefs)
-        meat = equation_error_meat(lib, values, coefs, derivs, rows, *self._noise(signals, values), signals.dt)
+        smoothers, noise, colour = self._noise(signals, values)
+        meat = equation_error_meat(lib, values, coefs, derivs, rows, smoothers, noise, signals.dt, colour)
         coefficient_cov = coefficient_covariance(regressions, np.flatnonzero(rows), opts.rcond, meat)
         self.likelihood_ = _coefficient_likelihood(coefs, coefficient_cov)
         full_cov, errors = _parameter_covariance(lib, coefs, coefficient_cov)
@@ -363,11 +369,12 @@ class EquationError(Estimator):
             return None, None
         return values, derivs
 
-    def _noise(self, signals, values) -> tuple[dict, dict]:
-        """Per library variable: the smoother's linear response (banded H, weights) and the
-        white-noise level of its column (RMS of raw minus smoothed, column units)."""
+    def _noise(self, signals, values) -> tuple[dict, dict, dict]:
+        """Per library variable: the smoother's linear response (banded H, weights), the
+        noise level of its column (RMS of raw minus smoothed, column units) and its colour
+        (:func:`_noise_lag1` when above :data:`MIN_NOISE_COLOUR`, else 0: white)."""
         law, opts = self.law, self.options
-        smoothers, noise = {}, {}
+        smoothers, noise, colour = {}, {}, {}
         coefficient_column = self.coefficient_column()
         for name in (*law.states, *law.inputs):
             column = law.column(name)
@@ -382,7 +389,9 @@ class EquationError(Estimator):
             seen = np.isfinite(raw)
             smoothers[name] = (H, weights)
             noise[name] = float(np.sqrt(np.mean((raw[seen] - values[name][seen]) ** 2))) if seen.any() else 0.0
-        return smoothers, noise
+            phi = _noise_lag1(raw[seen])
+            colour[name] = phi if phi > MIN_NOISE_COLOUR else 0.0
+        return smoothers, noise, colour
 
     def _identifiability(self, raw, errors, flagged, unexplained):
         """The parameters the data do not determine (sorted indices) and one sentence per

@@ -14,7 +14,8 @@ the white noise of each measured column is propagated to first order:
 * rate j's score ``Θ_jᵀ e_j`` (e_j = u̇_j − Θ_j ξ_j over the regression rows) then changes
   by ``B_jsᵀ δu_s`` with ``B_js = [s = j] Gᵀ Θ_j − (∂Θ_j/∂s · ξ_j) ⊙ Θ_j + (∂Θ_j/∂s) ⊙ e_j``;
 * with ``n_s`` white of variance ``σ_s²`` (the RMS of raw minus smoothed),
-  ``meat = Σ_s σ_s² P_sᵀ P_s``, ``P_s = W_s H_s⁻¹ B_s``.
+  ``meat = Σ_s σ_s² P_sᵀ P_s``, ``P_s = W_s H_s⁻¹ B_s``; noise coloured by the rig's
+  anti-aliasing filter as AR(1) of lag-1 correlation φ_s: ``P_sᵀ Σ_s P_s`` (:func:`coloured`).
 
 One banded solve per coefficient and column (O(n) each). What it covers: the scatter from
 the sensor noise of states and inputs; not a model error or a sensor offset (as every
@@ -29,14 +30,26 @@ from .tvr import gradient_matrix, solve_banded
 __all__ = ["equation_error_meat"]
 
 
+def coloured(P: np.ndarray, phi: float) -> np.ndarray:
+    """``Lᵀ P`` for the AR(1) noise of lag-1 correlation ``phi`` and unit variance, ``n =
+    L w`` (w white): then ``Pᵀ Σ P = (Lᵀ P)ᵀ (Lᵀ P)`` with ``Σ_ts = phi^|t-s|``. One
+    backward recursion, O(n) per column."""
+    from scipy.signal import lfilter
+
+    Q = lfilter([1.0], [1.0, -phi], P[::-1], axis=0)[::-1]
+    Q[1:] *= np.sqrt(1.0 - phi * phi)
+    return Q
+
+
 def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.ndarray, smoothers: dict,
-                        noise: dict, dt: float) -> np.ndarray:
+                        noise: dict, dt: float, colour: dict | None = None) -> np.ndarray:
     """Covariance (K, K) of the stacked scores of every rate from the columns' white noise.
 
     ``lib``: the known-structure library; ``values``: variable -> smoothed (n,); ``coefs``:
     ξ_j per rate; ``derivs``: state -> smoothed derivative (n,); ``rows`` bool (n,) the
     regression rows; ``smoothers``: variable -> (H banded (3, n), weights (n,) or None);
-    ``noise``: variable -> σ (per sample, the column's units).
+    ``noise``: variable -> σ (per sample, the column's units); ``colour``: variable -> lag-1
+    correlation φ of its noise taken as AR(1) (missing or 0: white).
     """
     n = rows.size
     R = rows.astype(np.float64)
@@ -70,5 +83,7 @@ def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.n
         P = solve_banded(H, B)
         if weights is not None:
             P = weights[:, None] * P
+        phi = (colour or {}).get(name, 0.0)
+        P = coloured(P, phi) if phi > 0 else P
         meat += sigma * sigma * (P.T @ P)
     return meat
