@@ -270,8 +270,8 @@ MAX_SMOOTHING_LAG1 = 0.5
 NOISE_LAG1_MARGIN = 0.2
 
 #: the noise of a column is taken as AR(1) in the covariance when its lag-1 correlation
-#: (:func:`_noise_lag1`) exceeds this; white noise gives 0.00-0.07 on the synthetic
-#: procedure at 100 Hz (standard error of the estimate about 0.09 at 1500 samples)
+#: (:func:`_noise_lag1`) exceeds this; white noise gives 0.00-0.16 over the 922 series of the
+#: default procedure (100 Hz; standard error of the estimate about 0.09 at 1500 samples)
 MIN_NOISE_COLOUR = 0.3
 
 
@@ -371,8 +371,10 @@ class EquationError(Estimator):
 
     def _noise(self, signals, values) -> tuple[dict, dict, dict]:
         """Per library variable: the smoother's linear response (banded H, weights), the
-        noise level of its column (RMS of raw minus smoothed, column units) and its colour
-        (:func:`_noise_lag1` when above :data:`MIN_NOISE_COLOUR`, else 0: white)."""
+        noise level of its column (RMS of raw minus smoothed, column units) and its colour:
+        the lag-1 correlation of raw minus smoothed (at most 0.95) when the raw second
+        differences show coloured noise (:func:`_noise_lag1` above :data:`MIN_NOISE_COLOUR`),
+        else 0 (white)."""
         law, opts = self.law, self.options
         smoothers, noise, colour = {}, {}, {}
         coefficient_column = self.coefficient_column()
@@ -389,8 +391,10 @@ class EquationError(Estimator):
             seen = np.isfinite(raw)
             smoothers[name] = (H, weights)
             noise[name] = float(np.sqrt(np.mean((raw[seen] - values[name][seen]) ** 2))) if seen.any() else 0.0
-            phi = _noise_lag1(raw[seen])
-            colour[name] = phi if phi > MIN_NOISE_COLOUR else 0.0
+            # coloured (second differences): AR(1) of the residual's own lag-1 correlation, which
+            # the noise level is the RMS of too (the second differences cannot tell 0.8 from 1)
+            coloured = _noise_lag1(raw[seen]) > MIN_NOISE_COLOUR
+            colour[name] = min(max(_lag1(raw[seen] - values[name][seen]), 0.0), 0.95) if coloured else 0.0
         return smoothers, noise, colour
 
     def _identifiability(self, raw, errors, flagged, unexplained):
