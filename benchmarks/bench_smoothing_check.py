@@ -2,7 +2,8 @@
 
 A synthetic procedure (no model error, no rig artefacts) is fitted as written (white
 noise), with its noise replaced by AR(1) noise of the same variance (phi = 0.8), by a
-5-tap moving average of white noise (same variance), and with its time column in minutes.
+5-tap moving average of white noise (same variance), and with its time column in minutes
+(white and AR(1) noise).
 Per variant and sampling rate: applications ok / rejected by the smoothing check, the
 largest lag-1 correlation of raw - smoothed and of the noise estimated from the raw
 differences, and the z-scores (estimate - truth) / se of the ok fits.
@@ -45,11 +46,12 @@ def _recording(original):
 def _coloured(noise: np.ndarray, kind: str, rng) -> np.ndarray:
     sd = float(np.std(noise))
     white = rng.standard_normal(noise.size + 8)
-    if kind == "ar0.8":
+    if kind.startswith("ar"):
+        phi = float(kind[2:])
         out = np.empty_like(white)
         out[0] = white[0]
         for i in range(1, white.size):
-            out[i] = 0.8 * out[i - 1] + white[i]
+            out[i] = phi * out[i - 1] + white[i]
     else:   # ma5
         out = np.convolve(white, np.ones(5) / 5.0, mode="same")
     out = out[8:]
@@ -58,9 +60,10 @@ def _coloured(noise: np.ndarray, kind: str, rng) -> np.ndarray:
 
 def _variant(measured, truth, kind, seed):
     frame = measured.copy()
-    if kind == "minutes":
+    if kind.endswith("minutes"):
         frame["time"] = frame["time"] / 60.0
-    elif kind != "white":
+        kind = kind.split("+")[0]
+    if kind not in ("white", "minutes"):
         rng = np.random.default_rng(seed)
         for column in NOISY:
             for _, rows in frame.groupby("application").groups.items():
@@ -83,7 +86,10 @@ def _fit(frame, folder: Path):
     return pd.read_csv(folder / "out" / "parameters.csv"), pd.DataFrame(RECORD)
 
 
-def run(apps: int, duration: float, rates, seed: int) -> pd.DataFrame:
+KINDS = ("white", "ar0.8", "ma5", "minutes", "ar0.8+minutes")
+
+
+def run(apps: int, duration: float, rates, seed: int, kinds=KINDS) -> pd.DataFrame:
     ee.EquationError._smoothing_residual = _recording(ee.EquationError._smoothing_residual)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -96,7 +102,7 @@ def run(apps: int, duration: float, rates, seed: int) -> pd.DataFrame:
             measured = pd.read_parquet(path)
             truth = pd.read_parquet(base / "rig.truth.parquet")
             first = truth.groupby("application")[PARAMS].first()
-            for kind in ("white", "ar0.8", "ma5", "minutes"):
+            for kind in kinds:
                 folder = base / kind
                 folder.mkdir()
                 table, record = _fit(_variant(measured, truth, kind, seed), folder)
@@ -120,9 +126,10 @@ if __name__ == "__main__":
     parser.add_argument("--duration", type=float, default=15.0)
     parser.add_argument("--rates", default="100,1000")
     parser.add_argument("--seed", type=int, default=4)
+    parser.add_argument("--noise", default=",".join(KINDS), help="white, ar<phi>, ma5, minutes, ar<phi>+minutes")
     args = parser.parse_args()
     os.environ.setdefault("MPLBACKEND", "Agg")
-    table = run(args.apps, args.duration, [float(r) for r in args.rates.split(",")], args.seed)
+    table = run(args.apps, args.duration, [float(r) for r in args.rates.split(",")], args.seed, args.noise.split(","))
     with pd.option_context("display.width", 200, "display.max_columns", 20):
         print(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     print(f"load average: {os.getloadavg()[0]:.2f}")
