@@ -120,8 +120,9 @@ class _LeastSquares(Estimator):
         degenerate = {i for i in degenerate if i < k}
         p = self.transform_.full(solution.theta[:k])
         factor = self.transform_.jacobian_factor(solution.theta[:k])
-        cov = cov_theta * factor[:, None] * factor[None, :]
-        errors = np.sqrt(np.abs(np.diag(cov)))
+        with np.errstate(over="ignore", invalid="ignore"):   # a parameter stepped far out: its error is inf
+            cov = cov_theta * factor[:, None] * factor[None, :]
+            errors = np.sqrt(np.abs(np.diag(cov)))
         self.diagnostics_["condition_number"] = condition
         values = dict(zip(law.params, p.tolist()))
         with np.errstate(divide="ignore", invalid="ignore"):

@@ -101,8 +101,10 @@ def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.n
     return meat
 
 
-#: noise draws of :func:`regressor_noise_bias` (fixed seed: the estimate is reproducible)
-BIAS_DRAWS = 16
+#: noise draws of :func:`regressor_noise_bias` (fixed seed: the estimate is reproducible); 4 instead of
+#: 16 leave the default study and the stop-braking rejections unchanged and take identification
+#: 9.2 -> 7.2 s of a warm default study (cProfile: the draws' random numbers and banded solves)
+BIAS_DRAWS = 4
 
 
 def regressor_noise_bias(lib, values: dict, coefs: list, rows: np.ndarray, smoothers: dict, noise: dict,
