@@ -95,7 +95,11 @@ def test_failed_application_is_kept_and_excluded(baseline):
         borrowing = [row for row in rows if row["model"] == name and row["status"] == "non-identifiable"]
         for row in borrowing:
             assert row["borrowed"] and "partial pooling" in row["reason"] and row["max_re_nominal"] != ""
-        assert r.get("pooling", {}).get("n_borrowing", 0) == len(borrowing)
+        # a borrowed value outside the law's admissible region: inadmissible, not evaluated, and says so
+        rejected = [row for row in rows if row["model"] == name and row["status"] == "inadmissible"
+                    and "borrowed from the population" in row["reason"]]
+        assert all(row["max_re_nominal"] == "" for row in rejected)
+        assert r.get("pooling", {}).get("n_borrowing", 0) == len(borrowing) + len(rejected)
         failed = [row for row in rows if row["model"] == name and row["status"] not in ("ok", "non-identifiable")]
         assert r["n_failed"] == len(failed) >= 1
         ok = [row for row in rows if row["model"] == name and row["status"] in ("ok", "non-identifiable")]

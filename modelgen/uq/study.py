@@ -261,8 +261,11 @@ def _mark_outside_region(law, records: list[AppRecord], names: tuple[str, ...]) 
     params = {k: np.array([float(records[i].params.get(k, np.nan)) for i in idx]) for k in names}
     for i, why in zip(idx, admissible.outside(law, params)):
         if why:
-            records[i].status, records[i].borrowed = "inadmissible", ()
-            records[i].reason = f"outside the law's admissible region ({why}): not evaluated as a brake"
+            r = records[i]
+            source = " with the values it borrowed from the population (partial pooling)" if r.borrowed else ""
+            earlier = f"; {r.reason}" if r.borrowed and r.reason else ""
+            r.status, r.borrowed = "inadmissible", ()
+            r.reason = f"outside the law's admissible region ({why}){source}: not evaluated as a brake{earlier}"
 
 
 def _grid_parameters(records: list[AppRecord], idx: np.ndarray, P: int, names: tuple[str, ...]) -> np.ndarray:
