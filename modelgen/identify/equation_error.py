@@ -30,7 +30,7 @@ from . import tvr as _tvr
 from .base import Estimator, _weights, downsample
 from .covariance import sandwich
 from .gauss_newton import correlation_time
-from .noise import equation_error_meat, regressor_noise_bias
+from .noise import equation_error_meat, library_slopes, regressor_noise_bias
 
 __all__ = ["EquationError", "ShiftedRefit", "BatchRefit"]
 
@@ -339,7 +339,8 @@ class EquationError(Estimator):
         self.diagnostics_["condition_number"] = float(max(conditions))
         raw = lib.to_parameters(coefs)
         smoothers, noise, colour = self._noise(signals, values)
-        meat = equation_error_meat(lib, values, coefs, derivs, rows, smoothers, noise, signals.dt, colour)
+        slopes = library_slopes(lib, values, smoothers, noise)
+        meat = equation_error_meat(lib, values, coefs, derivs, rows, smoothers, noise, signals.dt, colour, slopes)
         coefficient_cov = coefficient_covariance(regressions, np.flatnonzero(rows), opts.rcond, meat)
         self.likelihood_ = _coefficient_likelihood(coefs, coefficient_cov)
         full_cov, errors = _parameter_covariance(lib, coefs, coefficient_cov)
@@ -347,7 +348,7 @@ class EquationError(Estimator):
         raw_all = raw.copy()
         raw[blocked] = np.nan
         blocked, reasons = self._regressor_bias(coefs, raw_all, raw, errors, blocked, reasons,
-                                                (values, rows, smoothers, noise, signals.dt))
+                                                (values, rows, smoothers, noise, signals.dt, slopes))
         inputs = np.array([values[name] for name in law.inputs])
         blocked, reasons = self._relaxation(raw, inputs, blocked, reasons)
         blocked, reasons = self._smoothing_residual(signals, values, observed, raw, blocked, reasons)
@@ -435,8 +436,9 @@ class EquationError(Estimator):
         ``eiv_bias_<p>``. The rejected values stay in ``biased_start_``: a start for output
         error (biased, not reported)."""
         lib = self.law.library
-        values, rows, smoothers, noise, dt = data
-        biases = regressor_noise_bias(lib, values, coefs, rows, smoothers, noise, dt, self.options.rcond)
+        values, rows, smoothers, noise, dt, slopes = data
+        biases = regressor_noise_bias(lib, values, coefs, rows, smoothers, noise, dt, self.options.rcond,
+                                      slopes=slopes)
         corrected = lib.to_parameters([c - b for c, b in zip(coefs, biases)])
         with np.errstate(divide="ignore", invalid="ignore"):
             shift = (raw_all - corrected) / errors

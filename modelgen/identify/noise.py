@@ -39,7 +39,7 @@ from __future__ import annotations
 import numpy as np
 from .tvr import gradient_matrix, solve_banded
 
-__all__ = ["equation_error_meat", "regressor_noise_bias"]
+__all__ = ["equation_error_meat", "library_slopes", "regressor_noise_bias"]
 
 
 def coloured(P: np.ndarray, phi: float) -> np.ndarray:
@@ -53,16 +53,36 @@ def coloured(P: np.ndarray, phi: float) -> np.ndarray:
     return Q
 
 
+def library_slopes(lib, values: dict, smoothers: dict, noise: dict) -> dict:
+    """``(variable, rate j) -> ∂Θ_j/∂variable`` (n, k_j) by a central difference, for every
+    smoothed variable with noise (the columns whose noise enters the scores and the bias):
+    computed once per fit for :func:`equation_error_meat` and :func:`regressor_noise_bias`."""
+    slopes = {}
+    for name in smoothers:
+        if not noise.get(name, 0.0) > 0 or name not in values:
+            continue
+        x = values[name]
+        h = 1e-6 * max(float(np.max(np.abs(x))), 1e-300)
+        plus, minus = dict(values), dict(values)
+        plus[name], minus[name] = x + h, x - h
+        for j in range(len(lib.states)):
+            slopes[name, j] = (lib.evaluate(plus, j) - lib.evaluate(minus, j)) / (2.0 * h)
+    return slopes
+
+
 def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.ndarray, smoothers: dict,
-                        noise: dict, dt: float, colour: dict | None = None) -> np.ndarray:
+                        noise: dict, dt: float, colour: dict | None = None, slopes: dict | None = None) -> np.ndarray:
     """Covariance (K, K) of the stacked scores of every rate from the columns' white noise.
 
     ``lib``: the known-structure library; ``values``: variable -> smoothed (n,); ``coefs``:
     ξ_j per rate; ``derivs``: state -> smoothed derivative (n,); ``rows`` bool (n,) the
     regression rows; ``smoothers``: variable -> (H banded (3, n), weights (n,) or None);
     ``noise``: variable -> σ (per sample, the column's units); ``colour``: variable -> lag-1
-    correlation φ of its noise taken as AR(1) (missing or 0: white).
+    correlation φ of its noise taken as AR(1) (missing or 0: white); ``slopes``:
+    :func:`library_slopes` (None: computed here).
     """
+    if slopes is None:
+        slopes = library_slopes(lib, values, smoothers, noise)
     n = rows.size
     R = rows.astype(np.float64)
     sizes = [c.size for c in coefs]
@@ -77,15 +97,11 @@ def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.n
         if not sigma > 0 or name not in values:
             continue
         B = np.zeros((n, K))
-        x = values[name]
-        h = 1e-6 * max(float(np.max(np.abs(x))), 1e-300)
         for j, state in enumerate(lib.states):
             cols = slice(offsets[j], offsets[j + 1])
             if state == name:
                 B[:, cols] += G.T @ (R[:, None] * thetas[j])
-            plus, minus = dict(values), dict(values)
-            plus[name], minus[name] = x + h, x - h
-            dTheta = (lib.evaluate(plus, j) - lib.evaluate(minus, j)) / (2.0 * h)
+            dTheta = slopes[name, j]
             if not np.any(dTheta):
                 continue
             slope = dTheta @ coefs[j]
@@ -108,12 +124,14 @@ BIAS_DRAWS = 4
 
 
 def regressor_noise_bias(lib, values: dict, coefs: list, rows: np.ndarray, smoothers: dict, noise: dict,
-                         dt: float, rcond: float, draws: int = BIAS_DRAWS) -> list:
+                         dt: float, rcond: float, draws: int = BIAS_DRAWS, slopes: dict | None = None) -> list:
     """Per rate: the coefficients' bias (k_j,) from the smoothed regressors' noise (errors in
     variables, module doc). Each column's noise (level ``noise``) is independent, so only
     its smoothed variance ``v_s(t)`` and the covariance ``c_s(t)`` with its own smoothed
     derivative enter; both are estimated over ``draws`` noise vectors propagated through the
     column's smoother ``smoothers`` (as :func:`equation_error_meat`)."""
+    if slopes is None:
+        slopes = library_slopes(lib, values, smoothers, noise)
     n = rows.size
     rng = np.random.default_rng(0)
     G = gradient_matrix(n, dt)
@@ -130,11 +148,7 @@ def regressor_noise_bias(lib, values: dict, coefs: list, rows: np.ndarray, smoot
         theta = lib.evaluate(values, j)
         score = np.zeros(theta.shape[1])
         for name, (var, cov) in moments.items():
-            x = values[name]
-            h = 1e-6 * max(float(np.max(np.abs(x))), 1e-300)
-            plus, minus = dict(values), dict(values)
-            plus[name], minus[name] = x + h, x - h
-            slope = ((lib.evaluate(plus, j) - lib.evaluate(minus, j)) / (2.0 * h))[rows]
+            slope = slopes[name, j][rows]
             score -= slope.T @ (var * (slope @ coefs[j]))
             if name == state:
                 score += slope.T @ cov
