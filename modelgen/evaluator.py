@@ -29,6 +29,9 @@ class Evaluator(abc.ABC):
     parameter_names: tuple[str, ...] = ()
     defaults: dict[str, float] = {}
     n_finite: int = 0
+    #: ``(row, name, lower)`` of the friction-law parameters whose declared admissible bound
+    #: is a sign (``lower``: the law needs ``>= 0``, else ``<= 0``); see :func:`law_signs`
+    law_signs: tuple[tuple[int, str, bool], ...] = ()
 
     def __repr__(self) -> str:
         name = getattr(getattr(self, "model", None), "name", "?")
@@ -37,6 +40,19 @@ class Evaluator(abc.ABC):
     def parameter_array(self, params) -> np.ndarray:
         """Parameter sets as one component-major float64 array (n_parameters, N)."""
         return broadcast(self.parameter_names, self.defaults, params)
+
+    def parameter_problems(self, p: np.ndarray) -> np.ndarray:
+        """Why a parameter set (a column of ``p``, (n_parameters, N)) is not evaluated at
+        all: a parameter that is not finite, or a friction-law parameter of the wrong sign
+        for the law's declared admissible region. Object array (N,), "" where none."""
+        why = np.full(p.shape[1], "", dtype=object)
+        for row, name in enumerate(self.parameter_names):
+            why[(why == "") & ~np.isfinite(p[row])] = f"parameter {name} is not finite"
+        for row, name, lower in self.law_signs:
+            wrong = p[row] < 0 if lower else p[row] > 0
+            why[(why == "") & wrong] = (f"outside the friction law's admissible region "
+                                        f"({name} {'<' if lower else '>'} 0)")
+        return why
 
     @abc.abstractmethod
     def validity(self, params) -> tuple[np.ndarray, np.ndarray]:
@@ -69,6 +85,17 @@ class Evaluator(abc.ABC):
 
     def set_threads(self, n_threads: int) -> None:  # noqa: B027  (optional hook, no-op by default)
         """Threads for backends that run in parallel; results never depend on it."""
+
+
+def law_signs(model, parameter_names) -> tuple[tuple[int, str, bool], ...]:
+    """``(row, name, lower)`` of the parameters whose friction law (``model.spec.law``)
+    declares an admissible bound at 0: a sign, which holds in a model's units as in the
+    law's (similarity factors are positive)."""
+    law = getattr(getattr(model, "spec", None), "law", None)
+    bounds = getattr(getattr(law, "admissible", None), "bounds", None) or {}
+    names = list(parameter_names)
+    return tuple((names.index(name), name, lo == 0.0) for name, (lo, hi) in bounds.items()
+                 if name in names and 0.0 in (lo, hi))
 
 
 def sort_descending(lam: np.ndarray) -> np.ndarray:

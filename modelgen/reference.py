@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .evaluator import Evaluator, sort_descending
+from .evaluator import Evaluator, law_signs, sort_descending
 from .symbolic.numeric import vector_function
 
 NEWTON_MAX_ITERATIONS = 60
@@ -38,6 +38,7 @@ class ReferenceEvaluator(Evaluator):
         self.model_name = model.name
         self.parameter_names = tuple(model.parameters)
         self.defaults = dict(model.parameters)
+        self.law_signs = law_signs(model, self.parameter_names)
         self.n_finite = sym.n_finite
         self.state_names = tuple(str(s) for s in sym.mad_coords)
         self._n_mad = len(sym.mad_coords)
@@ -61,7 +62,7 @@ class ReferenceEvaluator(Evaluator):
     def _steady(self, P: np.ndarray):
         """Equilibrium (n_mad, N) with NaN columns where invalid, plus (valid, reason)."""
         n = P.shape[1]
-        reason = np.full(n, "", dtype=object)
+        reason = self.parameter_problems(P)
         if self._closed is not None:
             X = self._closed(P, n)
         else:

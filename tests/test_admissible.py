@@ -238,8 +238,15 @@ def test_an_application_whose_fitted_law_is_itself_unstable_is_never_counted_as_
     raw = np.array([[good], [growing]])                   # (n, P = 1, n_params), model units (s = 1)
     records = [AppRecord("hoffmann_ostermeyer", i + 1, "ok", "") for i in range(2)]
     model = modelgen.load_model("hoffmann_ostermeyer")
-    step = study._EvaluatorStep(model.evaluator("auto"), "auto")
+    evaluator = model.evaluator("auto")
     params = {k: raw[:, 0, j] for j, k in enumerate(names)}
+    # the shipped law declares alpha >= 0, so its evaluator refuses the growing set itself ...
+    assert "admissible region (alpha < 0)" in evaluator.validity(params)[1][1]
+    assert np.isnan(evaluator.max_real(params)[1])
+    # ... the check below is for a law whose own dynamics grow inside its declared signs:
+    # the same set through an evaluator without the sign check
+    evaluator.law_signs = ()
+    step = study._EvaluatorStep(evaluator, "auto")
     nominal = step.max_real(params)
     assert np.all(np.isfinite(nominal)) and nominal[1] > 0   # the model would call it unstable ("squeal")
     values = nominal[:, None].copy()
@@ -328,7 +335,9 @@ def test_a_symbolic_models_band_point_of_the_wrong_sign_is_not_evaluated_as_a_br
 
     model = modelgen.load_model("hoffmann_coulomb")
     ev = model.evaluator("auto")
-    assert np.all(np.isfinite(ev.max_real({"mu": np.array([0.4, -0.3])})))   # the evaluator alone computes it
+    alone = ev.max_real({"mu": np.array([0.4, -0.3])})      # the evaluator alone refuses it too
+    assert np.isfinite(alone[0]) and np.isnan(alone[1])
+    assert ev.validity({"mu": -0.3})[1][0] == "outside the friction law's admissible region (mu < 0)"
     step = study._EvaluatorStep(ev, "auto", model.law)
     values = step.max_real({"mu": np.array([0.4, -0.3])})
     assert np.isfinite(values[0]) and np.isnan(values[1])

@@ -132,6 +132,27 @@ def test_invalid_sets_give_nan_and_reason(trio):
         assert not ev.is_stable(params)[1]
 
 
+def test_wrong_sign_or_non_finite_law_parameters_are_invalid_with_the_reason(trio):
+    """A friction-law parameter of the wrong sign for the law's declared admissible region
+    (a negative coefficient of friction reverses the friction force: Coulomb at mu = -0.3
+    evaluates as a stable brake) and a NaN parameter are invalid sets with the reason, on
+    every backend; mu = 0 (the region's closed end) and the other sets keep their values."""
+    model, c, npy, ref = trio
+    name = "mu" if model.name == "hoffmann_coulomb" else "alpha"
+    values = np.array([0.3, -0.3, np.nan, 0.0]) * (1 if name == "mu" else 1 / 3)
+    params = {name: values}
+    expected = ["", f"outside the friction law's admissible region ({name} < 0)", f"parameter {name} is not finite", ""]
+    good = model.evaluator("reference").max_real({name: values[[0, 3]]})
+    for ev in (c, npy, ref):
+        valid, reason = ev.validity(params)
+        assert reason.tolist() == expected and valid.tolist() == [True, False, False, True]
+        lam = ev.max_real(params)
+        assert np.isnan(lam[[1, 2]]).all() and np.allclose(lam[[0, 3]], good, rtol=1e-10)
+        assert np.isnan(ev.eigenvalues(params)[[1, 2]]).all()
+        assert np.isnan(ev.equilibrium(params)["x2"][[1, 2]]).all()
+        assert not ev.is_stable(params)[[1, 2]].any()
+
+
 @pytest.mark.parametrize("count", [1, 2, 4, 5, 8, 9, 17, 601])
 def test_paired_max_real(trio, count):
     """max_real runs sets 8k..8k+7 through the lockstep kernel: the same numbers as the

@@ -31,7 +31,7 @@ import numpy as np
 
 from .. import paths, staleness
 from ..errors import BuildError, UserError
-from ..evaluator import Evaluator, sort_descending
+from ..evaluator import Evaluator, law_signs, sort_descending
 from ..runtime.modules import UnusableModule, import_generated
 from . import numeric, render
 from .backend import get as get_backend
@@ -166,31 +166,74 @@ class GeneratedEvaluator(Evaluator):
         self.law_parameter_names = tuple(m.LAW_PARAMETERS)
         self.law_state_names = tuple(m.LAW_STATES)
         self.law_input_names = tuple(m.LAW_INPUTS)
+        self.law_signs = law_signs(model, self.parameter_names)
 
     @property
     def compiled(self) -> bool:
         """True when the batch loops run in compiled code."""
         return False
 
+    def _masked(self, params, compute, fill):
+        """``compute(p)`` on the parameter sets, with the sets that have a parameter problem
+        (:meth:`~modelgen.evaluator.Evaluator.parameter_problems`) evaluated at the defaults
+        and then overwritten by ``fill`` along the first (set) axis of every output."""
+        p = self.parameter_array(params)
+        bad = self.parameter_problems(p) != ""
+        if not bad.any():
+            return compute(p)
+        p = p.copy()
+        p[:, bad] = np.array([self.defaults[name] for name in self.parameter_names])[:, None]
+        out = compute(p)
+        for array in out.values() if isinstance(out, dict) else (out,):
+            array[bad] = fill
+        return out
+
     def validity(self, params):
         """``(valid bool (N,), reason str array (N,))``, reason "" where valid."""
-        code = self._codes(self.parameter_array(params))
+        p = self.parameter_array(params)
+        why = self.parameter_problems(p)
+        bad = why != ""
+        if bad.any():
+            p = p.copy()
+            p[:, bad] = np.array([self.defaults[name] for name in self.parameter_names])[:, None]
+        code = self._codes(p)
         table = np.array(("",) + self.reasons, dtype=object)
-        return code == 0, table[code].astype(str)
+        reason = np.where(bad, why, table[code])
+        return (code == 0) & ~bad, reason.astype(str)
 
     def matrices(self, params):
         """MAD matrices ``(M, D, K)`` of eq. (1), each (N, n, n)."""
         nm = len(self.mad_names)
-        out = self._set_major("matrices", params, (3, nm, nm))
+        out = self._masked(params, lambda p: self._set_major("matrices", p, (3, nm, nm)), np.nan)
         return out[:, 0], out[:, 1], out[:, 2]
 
     def state_matrix(self, params) -> np.ndarray:
         """First-order state matrix at the steady state, (N, n_finite, n_finite)."""
-        return self._set_major("state_matrix", params, (self.n_finite, self.n_finite))
+        return self._masked(params, lambda p: self._set_major("state_matrix", p, (self.n_finite, self.n_finite)),
+                            np.nan)
 
     def char_poly(self, params) -> np.ndarray:
         """Monic characteristic-polynomial coefficients ``det(λI - A)``, (N, n_finite + 1), descending."""
-        return self._set_major("char_poly", params, (self.n_finite + 1,))
+        return self._masked(params, lambda p: self._set_major("char_poly", p, (self.n_finite + 1,)), np.nan)
+
+    def equilibrium(self, params) -> dict:
+        """Steady state: MAD coordinate name -> (N,) array (NaN for invalid sets)."""
+        return self._masked(params, lambda p: dict(zip(self.mad_names, self._equilibrium(p))), np.nan)
+
+    def eigenvalues(self, params) -> np.ndarray:
+        """Finite eigenvalues, complex (N, n_finite), sorted by descending real part."""
+        return self._masked(params, self._eigenvalues_of, np.nan)
+
+    def max_real(self, params) -> np.ndarray:
+        """Largest real part of the finite eigenvalues, (N,) (NaN for invalid sets)."""
+        return self._masked(params, self._max_real_of, np.nan)
+
+    def is_stable(self, params) -> np.ndarray:
+        """Sign-only stability (Routh-Hurwitz on the characteristic polynomial), bool (N,).
+
+        Invalid sets are reported as not stable (see :meth:`validity` for the reason).
+        """
+        return self._masked(params, self._is_stable_of, False)
 
     def _states(self, states, p):
         y = np.asarray(states, dtype=np.float64)
@@ -242,52 +285,38 @@ class NumpyEvaluator(GeneratedEvaluator):
     def _codes(self, p: np.ndarray) -> np.ndarray:
         return self._chunks(p, lambda q: self.module.point(q)[1], (p.shape[1],), dtype=np.int32)
 
-    def _set_major(self, key: str, params, shape: tuple) -> np.ndarray:
-        p = self.parameter_array(params)
-
+    def _set_major(self, key: str, p: np.ndarray, shape: tuple) -> np.ndarray:
         def block(q):
             o = np.empty((q.shape[1], *shape))
             getattr(self.module, key)(q, o)
             return o
         return self._chunks(p, block, (p.shape[1], *shape))
 
-    def equilibrium(self, params) -> dict:
-        """Steady state: MAD coordinate name -> (N,) array (NaN for invalid sets)."""
-        p = self.parameter_array(params)
+    def _equilibrium(self, p: np.ndarray) -> np.ndarray:
         nm = len(self.mad_names)
 
         def block(q):
             o = np.empty((nm, q.shape[1]))
             self.module.equilibrium(q, o)
             return o
-        return dict(zip(self.mad_names, self._chunks(p, block, (nm, p.shape[1]), axis=1)))
+        return self._chunks(p, block, (nm, p.shape[1]), axis=1)
 
     def _eigenvalues(self, q: np.ndarray) -> np.ndarray:
         a = np.empty((q.shape[1], self.n_finite, self.n_finite))
         code = self.module.state_matrix(q, a)
         lam = np.full((q.shape[1], self.n_finite), np.nan + 0j)
-        good = code == 0
+        good = (code == 0) & np.all(np.isfinite(a), axis=(1, 2))
         if good.any():
             lam[good] = sort_descending(np.linalg.eigvals(a[good]))
         return lam
 
-    def eigenvalues(self, params) -> np.ndarray:
-        """Finite eigenvalues, complex (N, n_finite), sorted by descending real part."""
-        p = self.parameter_array(params)
+    def _eigenvalues_of(self, p: np.ndarray) -> np.ndarray:
         return self._chunks(p, self._eigenvalues, (p.shape[1], self.n_finite), dtype=np.complex128)
 
-    def max_real(self, params) -> np.ndarray:
-        """Largest real part of the finite eigenvalues, (N,) (NaN for invalid sets)."""
-        p = self.parameter_array(params)
+    def _max_real_of(self, p: np.ndarray) -> np.ndarray:
         return self._chunks(p, lambda q: self._eigenvalues(q)[:, 0].real, (p.shape[1],))
 
-    def is_stable(self, params) -> np.ndarray:
-        """Sign-only stability (Routh-Hurwitz on the characteristic polynomial), bool (N,).
-
-        Invalid sets are reported as not stable (see :meth:`validity` for the reason).
-        """
-        p = self.parameter_array(params)
-
+    def _is_stable_of(self, p: np.ndarray) -> np.ndarray:
         def block(q):
             c = np.empty((q.shape[1], self.n_finite + 1))
             self.module.char_poly(q, c)
@@ -327,40 +356,28 @@ class CEvaluator(GeneratedEvaluator):
         self._fn["validity"](_ptr(p), _ptr(code), p.shape[1])
         return code
 
-    def _set_major(self, key: str, params, shape: tuple) -> np.ndarray:
-        p = self.parameter_array(params)
+    def _set_major(self, key: str, p: np.ndarray, shape: tuple) -> np.ndarray:
         out = np.empty((p.shape[1], *shape))
         self._fn[key](_ptr(p), _ptr(out), p.shape[1])
         return out
 
-    def equilibrium(self, params) -> dict:
-        """Steady state: MAD coordinate name -> (N,) array (NaN for invalid sets)."""
-        p = self.parameter_array(params)
+    def _equilibrium(self, p: np.ndarray) -> np.ndarray:
         out = np.empty((len(self.mad_names), p.shape[1]))
         self._fn["equilibrium"](_ptr(p), _ptr(out), p.shape[1])
-        return dict(zip(self.mad_names, out))
+        return out
 
-    def eigenvalues(self, params) -> np.ndarray:
-        """Finite eigenvalues, complex (N, n_finite), sorted by descending real part."""
-        p = self.parameter_array(params)
+    def _eigenvalues_of(self, p: np.ndarray) -> np.ndarray:
         n, nf = p.shape[1], self.n_finite
         wr, wi = np.empty((n, nf)), np.empty((n, nf))
         self._fn["eigenvalues"](_ptr(p), _ptr(wr), _ptr(wi), n)
         return wr + 1j * wi
 
-    def max_real(self, params) -> np.ndarray:
-        """Largest real part of the finite eigenvalues, (N,) (NaN for invalid sets)."""
-        p = self.parameter_array(params)
+    def _max_real_of(self, p: np.ndarray) -> np.ndarray:
         out = np.empty(p.shape[1])
         self._fn["max_real"](_ptr(p), _ptr(out), p.shape[1])
         return out
 
-    def is_stable(self, params) -> np.ndarray:
-        """Sign-only stability (Routh-Hurwitz on the characteristic polynomial), bool (N,).
-
-        Invalid sets are reported as not stable (see :meth:`validity` for the reason).
-        """
-        p = self.parameter_array(params)
+    def _is_stable_of(self, p: np.ndarray) -> np.ndarray:
         out = np.empty(p.shape[1], dtype=np.int8)
         self._fn["is_stable"](_ptr(p), _ptr(out), p.shape[1])
         return out == 1
