@@ -1,5 +1,12 @@
 """Loading a model: ``modelgen.load_model(name_or_path) -> Model``.
 
+Two implementations share one protocol (``kind``, ``load(path)``, ``source_files``,
+``name``, ``title``, ``path``, ``spec``, ``parameters``, ``parameter_info``, ``law``,
+``evaluator``): :class:`Model` for equation mechanics and
+:class:`modelgen.fe.model.FEModel` for matrix mechanics. :func:`load_model` is the one
+place that chooses between them, by the ``kind`` the composed file's mechanics declare
+(:func:`model_kinds`); each implementation then reads its own files.
+
 A :class:`Model` is the checked spec of a composed model file plus, derived lazily, its
 :class:`~modelgen.symbolic.derive.SymbolicModel`. Derivations are cached on disk under
 ``paths.cache_dir()/symbolic`` keyed by the hash of the model files, the symbolic code
@@ -19,8 +26,8 @@ from pathlib import Path
 
 from . import paths
 from .runtime.atomic import write_bytes
-from .errors import UserError
-from .symbolic.spec import ModelSpec, Parameter, read_model
+from .errors import ModelFileError, UserError
+from .symbolic.spec import ModelSpec, Parameter, read_model, read_toml
 
 
 def backends() -> tuple[str, ...]:
@@ -37,6 +44,14 @@ _MEMORY: dict[str, object] = {}
 class Model:
     """A composed model: mechanics + friction law, ready to derive and evaluate."""
 
+    #: the mechanics this implementation reads (the mechanics file declares no other ``kind``)
+    kind = "symbolic"
+
+    @classmethod
+    def load(cls, path) -> Model:
+        """The model of the composed model file at ``path`` (read and checked)."""
+        return cls(read_model(path))
+
     def __init__(self, spec: ModelSpec):
         self.spec = spec
         self.name = spec.name
@@ -48,6 +63,11 @@ class Model:
 
     def __repr__(self) -> str:
         return f"Model({self.name!r}, {self.path})"
+
+    @property
+    def source_files(self) -> tuple[Path, ...]:
+        """Every file the model was read from: the composed model file, its mechanics and law files."""
+        return tuple(Path(f) for f in self.spec.files)
 
     @property
     def symbolic(self):
@@ -117,20 +137,35 @@ def resolve(name_or_path) -> Path:
                     "(or give the path of a .toml model file)")
 
 
+def model_kinds() -> dict:
+    """The model implementations by the mechanics ``kind`` each reads."""
+    from .fe.model import FEModel
+
+    return {cls.kind: cls for cls in (Model, FEModel)}
+
+
+def mechanics_kind(path: Path) -> str:
+    """The ``kind`` the mechanics file named by the composed model file at ``path`` declares
+    (``[mechanics] kind``, e.g. ``"matrices"``); ``"symbolic"`` when it declares none or
+    anything is unreadable (the symbolic reader then reports what is wrong)."""
+    try:
+        relative = read_toml(Path(path))["model"]["mechanics"]
+        kind = read_toml((Path(path).resolve().parent / relative).resolve()).get("mechanics", {}).get("kind")
+    except (ModelFileError, KeyError, TypeError, AttributeError, OSError):
+        return "symbolic"
+    return kind if isinstance(kind, str) else "symbolic"
+
+
 def load_model(name_or_path) -> Model:
     """Load a shipped model by name (``"hoffmann_ostermeyer"``) or a model file by path.
 
     A model whose mechanics file has ``kind = "matrices"`` loads as a
-    :class:`modelgen.fe.model.FEModel` (finite-element matrices, sparse CEA).
+    :class:`modelgen.fe.model.FEModel` (finite-element matrices, sparse CEA); any other as
+    a :class:`Model` (whose reader reports a kind it does not know).
     """
     path = resolve(name_or_path)
-    from .fe.spec import KIND, mechanics_kind
-
-    if mechanics_kind(path) == KIND:
-        from .fe.model import load_fe_model
-
-        return load_fe_model(path)
-    return Model(read_model(path))
+    implementation = model_kinds().get(mechanics_kind(path), Model)
+    return implementation.load(path)
 
 
 def cache_path(spec: ModelSpec) -> Path:

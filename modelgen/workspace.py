@@ -201,19 +201,11 @@ class Loader:
 
 
 def source_stamp(loaded) -> tuple:
-    """``(path, mtime_ns, size)`` of every file ``loaded`` was read from: its model files and,
-    for a matrix model, its matrix files (``None`` entries for a file now missing)."""
-    spec = getattr(loaded, "spec", None)
-    files = [Path(f) for f in getattr(spec, "files", ())]
-    mechanics = getattr(spec, "mechanics", None)
-    matrices = getattr(mechanics, "matrices", None) or {}
-    if matrices:
-        from .fe.matrices import split_reference
-
-        base = Path(mechanics.path).parent
-        files += sorted({(base / split_reference(str(ref))[0]).expanduser() for ref in matrices.values()})
+    """``(path, mtime_ns, size)`` of every file ``loaded`` was read from (its
+    ``source_files``: the model files and, for a matrix model, its matrix files; ``None``
+    entries for a file now missing)."""
     stamp = []
-    for path in files:
+    for path in getattr(loaded, "source_files", ()):
         try:
             status = path.stat()
             stamp.append((str(path), status.st_mtime_ns, status.st_size))

@@ -65,23 +65,33 @@ sys.modules.setdefault("options_walk", options_walk)
 walk_spec.loader.exec_module(options_walk)
 
 
-def test_the_options_of_run_study_climb_at_most_three_times_and_are_not_looked_up_by_name():
-    """The static walk of ``options`` from run_study (benchmarks/options_walk.py) goes back up a
-    layer at most MAX_CLIMBS times; it is a real walk (through the loading, the data, the
-    identification, the statistics and the add-ons) and meets one lookup, the study's
-    evaluators built in its workspace, and no registry."""
+def test_the_options_of_run_study_climb_back_at_most_max_climbs_times_and_never_call_up():
+    """The static walk of ``options`` from run_study (benchmarks/options_walk.py), counted the
+    issue's way (a return to a higher layer counts when the caller goes on), climbs back at
+    most MAX_CLIMBS times and never calls from a lower layer into a higher one; it is a real
+    walk (through the plan, the loading, the data, the identification, the statistics and the
+    add-ons) and meets three lookups, each by the study's plan or its models stage in its
+    workspace, and no registry."""
     calls = options_walk.Walk().run()
     n = options_walk.counts(calls)
-    assert n["climbs"] <= options_walk.MAX_CLIMBS, [c for c in calls if c.climb]
-    assert n["moves"] >= 10 and n["modules"] >= 8 and n["calls"] >= 30
+    assert n["climbs"] <= options_walk.MAX_CLIMBS, [(c.caller, c.callee) for c in calls if c.climb]
+    assert n["upward"] == 0, [c for c in calls if c.upward]
+    assert n["moves"] >= 100 and n["modules"] >= 30 and n["calls"] >= 300
     callees = {c.callee for c in calls}
-    assert {"modelgen.uq.addons:run_addons", "modelgen.data.read:open_procedure",
-            "modelgen.identify.fit:fit_procedure", "modelgen.uq.bootstrap:bootstrap_p_stable"} <= callees
+    assert {"modelgen.uq.plan:plan_study", "modelgen.model:load_model", "modelgen.uq.addons:run_addons",
+            "modelgen.data.read:open_procedure", "modelgen.identify.fit:fit_procedure",
+            "modelgen.uq.bootstrap:bootstrap_p_stable"} <= callees
     assert not any(c.callee.startswith("modelgen.registry:") for c in calls)
-    assert n["lookups"] == 1 and "modelgen.workspace:Workspace.evaluator" in callees
+    lookups = [(c.caller, c.callee) for c in calls
+               if c.callee.startswith(options_walk.LOOKUPS) and not c.caller.startswith(options_walk.LOOKUPS)]
+    assert lookups == [("modelgen.uq.plan:_load", "modelgen.workspace:Workspace.model"),
+                       ("modelgen.uq.study:prepare_evaluator", "modelgen.workspace:Workspace.evaluator")]
 
 
-def test_the_walk_counts_a_planted_climb_and_not_a_return(tmp_path):
+def test_the_walk_counts_a_return_to_a_higher_layer_as_a_climb(tmp_path):
+    """Counted the issue's way: ``run_study`` goes down to ``data.low`` and then on to its own
+    ``_inner``: one climb back (no call up); ``_inner`` calls up into ``report``: a climb and a
+    call up. A call's result, and what a loop takes apart, carry the options on."""
     pkg = tmp_path / "modelgen"
     for sub in ("uq", "data", "report"):
         (pkg / sub).mkdir(parents=True)
@@ -89,20 +99,24 @@ def test_the_walk_counts_a_planted_climb_and_not_a_return(tmp_path):
     (pkg / "__init__.py").write_text("")
     (pkg / "uq" / "study.py").write_text(
         "import functools\nfrom dataclasses import replace\nfrom ..data import low\nfrom ..report import draw\n\n\n"
-        "def run_study(options):\n    level = low.level(options.backend)      # down, and its return\n"
-        "    opts = replace(options, seed=level)\n    _inner(opts, level)\n    unrelated(level)\n"
-        "    step(1, opts)\n\n\n"
-        "def _inner(opts, other):\n    draw.figure(style=opts.style)          # up a layer\n\n\n"
+        "def run_study(options):\n    level = low.level(options.backend)      # down\n"
+        "    opts = replace(options, seed=1)\n    _inner(opts)                           # back up: a climb\n"
+        "    unrelated(2)                           # carries nothing: not followed\n"
+        "    for name in options.models:\n        step(name, opts)\n    return level\n\n\n"
+        "def _inner(opts):\n    draw.figure(style=opts.style)          # a call up a layer\n\n\n"
         "def unrelated(x):\n    draw.figure(x)\n\n\n"
-        "@functools.singledispatch\ndef step(model, opts):\n    return None\n\n\n"
+        "@functools.singledispatch\ndef step(model, opts):\n    return low.level(model)\n\n\n"
         "@step.register\ndef _(model: int, opts):\n    draw.figure(opts)\n")
     (pkg / "data" / "low.py").write_text("def level(backend):\n    return 1\n")
     (pkg / "report" / "draw.py").write_text("def figure(style=None):\n    return style\n")
     calls = options_walk.Walk(pkg).run()
-    assert [(c.caller, c.callee, c.carried, c.move, c.climb) for c in calls] == [
-        ("modelgen.uq.study:run_study", "modelgen.data.low:level", ("backend",), True, False),
-        ("modelgen.uq.study:run_study", "modelgen.uq.study:_inner", ("opts",), False, False),
-        ("modelgen.uq.study:_inner", "modelgen.report.draw:figure", ("style",), True, True),
-        ("modelgen.uq.study:run_study", "modelgen.uq.study:step", ("opts",), False, False),
-        ("modelgen.uq.study:run_study", "modelgen.uq.study:step.register:29", ("opts",), False, False),
-        ("modelgen.uq.study:step.register:29", "modelgen.report.draw:figure", ("style",), True, True)]
+    study, low, draw = "modelgen.uq.study", "modelgen.data.low:level", "modelgen.report.draw:figure"
+    assert [(c.caller, c.callee, c.carried, c.move, c.climb, c.upward) for c in calls] == [
+        (f"{study}:run_study", low, ("backend",), True, False, False),
+        (f"{study}:run_study", f"{study}:_inner", ("opts",), True, True, False),        # the return counts
+        (f"{study}:_inner", draw, ("style",), True, True, True),
+        (f"{study}:run_study", f"{study}:step", ("model", "opts"), True, False, False),  # report -> uq: down
+        (f"{study}:step", low, ("backend",), True, False, False),
+        (f"{study}:run_study", f"{study}:step.register:31", ("model", "opts"), True, True, False),
+        (f"{study}:step.register:31", draw, ("style",), True, True, True)]
+    assert options_walk.counts(calls)["climbs"] == 4 and options_walk.counts(calls)["upward"] == 2

@@ -157,22 +157,6 @@ def parse_ranges(items, option: str = "--range") -> dict[str, tuple[float, float
     return out
 
 
-def load_models(names, workspace, option: str = "--models") -> dict:
-    """Load every model into ``workspace`` (files read and checked, no derivation yet); model
-    name -> given name.
-
-    An unknown name or a bad file is one line; two entries that are the same model (a name
-    and a path, or two files with one model name) are refused.
-    """
-    by_name: dict[str, str] = {}
-    for given in names:
-        name = workspace.model(given).name
-        if name in by_name:
-            raise UserError(f"{option}: {given!r} and {by_name[name]!r} are both model {name!r}")
-        by_name[name] = given
-    return by_name
-
-
 def scheduler_address(address: str | None, option: str = "--scheduler") -> str | None:
     """A Dask scheduler address ``[scheme://]host[:port]`` (schemes tcp, tls, ws, wss, ucx)."""
     if address is None:

@@ -96,9 +96,9 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     from ..report.pool import FigurePool
     from ..report.write import prefetch_figures, summary_json, write_outputs
     from ..runtime.executor import make_executor
-    from ..uq.operating import check_declarations
     from ..runtime.progress import Stages
-    from ..uq.study import StudyOptions, check_matrix_options, run_study
+    from ..uq.plan import plan_study
+    from ..uq.study import StudyOptions, run_plan
     from ..workspace import Workspace
 
     # every argument is checked before any work: options, models, columns, output folder, scheduler
@@ -112,9 +112,6 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     if not isinstance(data, str | type(None)):
         column_map = None
     fe = _fe_options(assignments, ranges, fe_solver, fe_checks, fe_map)
-    workspace = Workspace(names, backend)          # the study's models, evaluators and prepared laws
-    loaded = {name: workspace.model(given) for name, given in opt.load_models(names, workspace).items()}
-    check_declarations(list(loaded.values()), operating_point)
     fit_options = {"refine": True} if refine else {}
     if fit_strategy != "auto":
         fit_options["strategy"] = fit_strategy
@@ -124,21 +121,21 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
                            block_length=block_length, operating_point=operating_point, extremes_check=extremes_check,
                            identification_draws=identification_draws, sweeps=sweeps, fe=fe,
                            brake_frequency=brake_frequency)
-    check_matrix_options(loaded, options)
+    # the study's models loaded into its workspace and the options checked against them, once
+    plan = plan_study(options, Workspace(names, backend))
     if fit_strategy != "auto":   # a strategy a law cannot meet: one line before any work
         from ..identify.fit import FitOptions, choose_strategy
         from ..uq.tasks import prepared_law
 
-        for model in loaded.values():
-            choose_strategy(prepared_law(workspace, model), FitOptions(strategy=fit_strategy))
+        for model in plan.loaded().values():
+            choose_strategy(prepared_law(plan.workspace, model), FitOptions(strategy=fit_strategy))
     stages = Stages(quiet=quiet)
-    inputs = [("--data", d) for d in given_data] + [("--models", given) for given in workspace.sources]
+    inputs = [("--data", d) for d in given_data] + [("--models", given) for given in plan.workspace.sources]
     # local fit workers start now (imports; the built-in procedure if the cache lacks it) while this
-    # process prepares the models and reads the data, the figure workers once the fits are done (the
-    # statistics that follow run in this process); with the fits in this process or on a cluster,
-    # the figure workers start at once, one after the other, and use the other core meanwhile (on a cold
-    # cache while the models are compiled). With figures in the figure cache they start only for the
-    # first figure that is not there.
+    # process reads the data, the figure workers once the fits are done (the statistics that follow
+    # run in this process); with the fits in this process or on a cluster, the figure workers start
+    # at once, one after the other, and use the other core meanwhile. With figures in the figure
+    # cache they start only for the first figure that is not there.
     with StagedFolder(out_dir, "run", inputs=inputs) as staging, FigurePool(start=False) as figure_pool:
         with make_executor(workers=workers, scheduler=address, timeout=scheduler_timeout) as executor:
             if executor.kind == "processes":
@@ -149,7 +146,7 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
                 prefetch_default_procedure(executor.submit)
             executor.warm(warm_worker)
             prefetch_figures(stages, figure_pool)
-            result = run_study(data, column_map, options, executor, stages, workspace)
+            result = run_plan(plan, data, column_map, executor, stages)
         with stages.stage("report"):
             result.summary["provenance"]["timings"] = stages.timings
             equations = lambda: {n: model_equations(ms.model) for n, ms in result.models.items()}  # noqa: E731

@@ -8,8 +8,10 @@ default region or None) and :meth:`reduced` (a POD-reduced evaluator).
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from ..errors import UserError
-from .spec import read_fe_model
+from .spec import KIND, read_fe_model
 
 BACKENDS = ("auto", "sparse")
 
@@ -17,7 +19,14 @@ BACKENDS = ("auto", "sparse")
 class FEModel:
     """A composed model with matrix mechanics (see module doc)."""
 
-    kind = "matrices"
+    #: the mechanics this implementation reads (``kind = "matrices"`` in the mechanics file)
+    kind = KIND
+
+    @classmethod
+    def load(cls, path) -> FEModel:
+        """The model of the composed model file at ``path`` (its files read and checked, its
+        matrices read)."""
+        return cls(read_fe_model(path))
 
     def __init__(self, spec):
         from .system import MatrixSystem
@@ -37,6 +46,17 @@ class FEModel:
 
     def __repr__(self) -> str:
         return f"FEModel({self.name!r}, {self.path}, n={self.system.n})"
+
+    @property
+    def source_files(self) -> tuple[Path, ...]:
+        """Every file the model was read from: the composed model file, its mechanics and law
+        files and the matrix files the mechanics name."""
+        from .matrices import split_reference
+
+        base = Path(self.spec.mechanics.path).parent
+        matrices = sorted({(base / split_reference(str(ref))[0]).expanduser()
+                           for ref in self.spec.mechanics.matrices.values()})
+        return (*(Path(f) for f in self.spec.files), *matrices)
 
     @property
     def law(self):
@@ -63,7 +83,7 @@ class FEModel:
 
 def load_fe_model(path) -> FEModel:
     """Load a composed model file whose mechanics file has ``kind = "matrices"``."""
-    return FEModel(read_fe_model(path))
+    return FEModel.load(path)
 
 
 def is_matrix_model(model) -> bool:

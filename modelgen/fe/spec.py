@@ -101,21 +101,6 @@ class MatrixMechanicsSpec:
     sensitivity: dict = field(default_factory=dict)
 
 
-# --------------------------------------------------------------------------- detection
-
-
-def mechanics_kind(path: Path) -> str:
-    """``"matrices"`` when the composed model file at ``path`` names a matrix mechanics file,
-    else ``"symbolic"`` (also for anything unreadable: the symbolic reader reports it)."""
-    try:
-        document = read_toml(Path(path))
-        relative = document["model"]["mechanics"]
-        mechanics = read_toml((Path(path).resolve().parent / relative).resolve())
-        return KIND if mechanics.get("mechanics", {}).get("kind") == KIND else "symbolic"
-    except (ModelFileError, KeyError, TypeError, AttributeError, OSError):
-        return "symbolic"
-
-
 # --------------------------------------------------------------------------- mechanics
 
 

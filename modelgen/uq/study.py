@@ -35,7 +35,12 @@ from ..runtime.progress import Stages
 from ..fe.model import FEModel, is_matrix_model
 from .addons import run_addons
 from ..workspace import Workspace
+from .plan import StudyPlan, check_matrix_options, plan_study
 from .tasks import AppRecord, failed_chunk, fit_chunk, law_of, mc_chunk, prepared_law
+
+__all__ = ["StudyOptions", "ModelStudy", "StudyResult", "StudyPlan", "run_study", "run_plan", "plan_study",
+           "check_matrix_options", "prepare_evaluator", "stability_step", "model_block_length", "model_series",
+           "label_of"]
 
 DEFAULT_MODELS = ("hoffmann_coulomb", "hoffmann_ostermeyer")
 MC_CHUNK = 20000
@@ -208,7 +213,7 @@ def _fe_stability_step(model: FEModel, evaluator, opts: StudyOptions, executor: 
 @functools.singledispatch
 def prepare_evaluator(model, workspace: Workspace, backend: str):
     """A symbolic model's evaluator, built before the study needs it (compile errors surface
-    at load, in the ``models`` stage)."""
+    in the ``models`` stage)."""
     return workspace.evaluator(model, backend)
 
 
@@ -646,28 +651,28 @@ def run_study(data: str | Path | None = None, columns: dict | None = None,
               stages: Stages | None = None, workspace: Workspace | None = None) -> StudyResult:
     """Run the whole study; ``data`` None uses the built-in synthetic procedure.
 
-    Load (models, data, similarity) -> identify (one fit driver over the executor) ->
-    analyse (max Re on every band grid) -> summarise (CDFs, fuzzy cuts, bootstrap).
-    ``workspace``: where the models and their evaluators are read and built (None: a new
-    :class:`~modelgen.workspace.Workspace` of ``options.models``).
+    Resolves ``options`` as the command does (:func:`~modelgen.uq.plan.plan_study`: the
+    models loaded into ``workspace``, None: a new :class:`~modelgen.workspace.Workspace` of
+    ``options.models``, and checked) and runs that plan (:func:`run_plan`).
     Returns a :class:`StudyResult`; nothing is written (see :mod:`modelgen.report.write`).
     """
+    plan = plan_study(options, workspace)
+    return run_plan(plan, data, columns, executor, stages)
+
+
+def run_plan(plan: StudyPlan, data: str | Path | None = None, columns: dict | None = None,
+             executor: Executor | None = None, stages: Stages | None = None) -> StudyResult:
+    """Run the study of a resolved ``plan`` (:func:`~modelgen.uq.plan.plan_study`):
+    models (evaluators, prepared laws) -> data (procedure, similarity) -> identify (one fit
+    driver over the executor) -> analyse (max Re on every band grid) -> summarise (CDFs,
+    fuzzy cuts, bootstrap) -> add-ons, Monte Carlo, the bias example and the summary."""
     stages = stages or Stages(quiet=True)
     executor = executor or Executor()
-    workspace = workspace or Workspace(options.models, options.backend)
-    options, models, sources, evaluators = _load_models(options, stages, workspace)
+    models = plan.loaded()
+    with stages.stage("models"):      # code generation and compile errors surface here
+        evaluators = {n: prepare_evaluator(m, plan.workspace, plan.options.backend) for n, m in models.items()}
     with _small_blas(models):
-        return _run(data, columns, options, executor, stages, workspace, _Loaded(models, sources, evaluators))
-
-
-@dataclass
-class _Loaded:
-    """The study's models (name -> model), their sources as given and their evaluators
-    (None for a matrix model)."""
-
-    models: dict
-    sources: dict
-    evaluators: dict
+        return _run(data, columns, plan, evaluators, executor, stages)
 
 
 def _small_blas(models: dict):
@@ -680,23 +685,25 @@ def _small_blas(models: dict):
     return blas_threads(None if any(is_matrix_model(m) for m in models.values()) else 1)
 
 
-def _run(data, columns, options: StudyOptions, executor: Executor, stages: Stages, workspace: Workspace,
-         loaded: _Loaded):
-    models = loaded.models
-    path, procedure, apps, sims = _load_data(data, columns, options, loaded, stages)
+def _run(data, columns, plan: StudyPlan, evaluators: dict, executor: Executor, stages: Stages):
+    """The study's stages after the models' (``evaluators``: name -> the model's evaluator,
+    None for a matrix model)."""
+    options = plan.options
+    models = plan.loaded()
+    path, procedure, apps, sims = _load_data(data, columns, options, models, evaluators, stages)
     scales = {n: sim.entry for n, sim in sims.items()}
-    laws = {n: prepared_law(workspace, m) for n, m in models.items()}
+    laws = {n: prepared_law(plan.workspace, m) for n, m in models.items()}
     by_model = _identify(apps, laws, options, executor, stages)
     design = longrun.design_features([a.normal_force for a in apps], [a.velocity for a in apps],
                                      [a.time for a in apps])
     apps = _without_samples(apps)
     pooling = _pool(by_model, laws)
-    steps = {n: stability_step(models[n], loaded.evaluators[n], options, executor, stages) for n in options.models}
+    steps = {n: stability_step(models[n], evaluators[n], options, executor, stages) for n in options.models}
     with stages.stage("stability"):
         studies = {n: _analyse(models[n], by_model[n], options, sims[n].s if n in sims else None, steps[n])
                    for n in options.models}
         for n, ms in studies.items():
-            ms.source, ms.prepared = loaded.sources[n], laws[n]
+            ms.source, ms.prepared = plan.models[n].source, laws[n]
         stages.publish("studies", studies)   # figures that need only these are drawn meanwhile
     _require_usable(studies, path)
     with stages.stage("statistics"):
@@ -712,7 +719,7 @@ def _run(data, columns, options: StudyOptions, executor: Executor, stages: Stage
     added = run_addons(studies, sims, options, stages)
     if options.mc > 0:
         for k, ms in enumerate(studies.values()):
-            ms.summary["monte_carlo"] = _monte_carlo(ms, options, executor, k, stages, workspace.description)
+            ms.summary["monte_carlo"] = _monte_carlo(ms, options, executor, k, stages, plan.workspace.description)
     with stages.stage("bias example"):
         example = _example(apps, studies, options)
     summary = _summary(summaries, path, data is None, procedure, apps, scales, models, options, executor, stages,
@@ -748,49 +755,7 @@ def _trim_heap() -> None:
         pass
 
 
-def _load_models(options: StudyOptions, stages: Stages, workspace: Workspace):
-    """Load every model once (``workspace``) and build its evaluator; names must be distinct.
-    Returns the options (models by name), name -> model, name -> source as given and
-    name -> evaluator (None for a matrix model)."""
-    from ..errors import UserError
-    from .operating import check_choice
-
-    check_choice(options.operating_point)
-    with stages.stage("models"):
-        sources = {workspace.model(given).name: str(given) for given in options.models}
-        if len(sources) < len(options.models):
-            raise UserError("--models names the same model twice")
-        options = replace(options, models=tuple(sources))
-        models = {n: workspace.model(given) for n, given in sources.items()}
-        options = check_matrix_options(models, options)
-        evaluators = {n: prepare_evaluator(m, workspace, options.backend) for n, m in models.items()}
-    return options, models, sources, evaluators
-
-
-def check_matrix_options(models: dict, options: StudyOptions) -> StudyOptions:
-    """The options of matrix (FE) models checked against the loaded ``models`` (name ->
-    model): the fixed and ranged names exist, Monte Carlo is off; returns the options with
-    the FE defaults filled in when a matrix model is studied."""
-    from ..errors import UserError
-
-    matrix = [n for n, m in models.items() if is_matrix_model(m)]
-    if matrix:
-        from ..fe.study import FEStudyOptions
-
-        options = replace(options, fe=options.fe or FEStudyOptions())
-        if options.mc:
-            raise UserError(f"--mc: Monte Carlo is not available for matrix model {matrix[0]!r} (its reduced model "
-                            "is built and checked over the applications' own parameter sets)")
-    if options.fe is not None:
-        from ..fe.study import check_operating, check_options
-
-        check_options(models, options.fe)
-        for name in matrix:
-            check_operating(models[name], options.fe)
-    return options
-
-
-def _load_data(data, columns, options: StudyOptions, loaded: _Loaded, stages: Stages):
+def _load_data(data, columns, options: StudyOptions, models: dict, evaluators: dict, stages: Stages):
     """Open the procedure, stream its applications and compute each model's similarity."""
     from ..data import Procedure, default_procedure, open_procedure
 
@@ -802,8 +767,8 @@ def _load_data(data, columns, options: StudyOptions, loaded: _Loaded, stages: St
             procedure = open_procedure(path, columns, options.read_options)
         procedure.require_usable()
         apps = list(procedure.applications())
-        sims = {n: _scaling(apps, m, loaded.evaluators[n], options.operating_point)
-                for n, m in loaded.models.items() if _needs_scaling(law_of(m))}
+        sims = {n: _scaling(apps, m, evaluators[n], options.operating_point)
+                for n, m in models.items() if _needs_scaling(law_of(m))}
     return path, procedure, apps, sims
 
 
