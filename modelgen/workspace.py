@@ -91,11 +91,8 @@ class Workspace:
             return self.model(name_or_path)
         entry = self._entries.get(key)
         if entry is None:
-            from .model import load_model
-
-            loaded = load_model(name_or_path)
-            stamp = source_stamp(loaded)
-            entry = self._file(loaded, stamp, content_hash(stamp), [key])
+            loaded, stamp, digest = _read(name_or_path)
+            entry = self._file(loaded, stamp, digest, [key])
         elif entry.stamp != source_stamp(entry.model):
             entry = self._read_again(entry)
         return entry.model
@@ -109,11 +106,7 @@ class Workspace:
         """A model one of whose files changed on disk, read again from its path: the same
         entry when the content is the same (touched, not changed), else a new one under the
         same keys (nothing built from the old content is used for it)."""
-        from .model import load_model
-
-        loaded = load_model(stale.model.path)
-        stamp = source_stamp(loaded)
-        digest = content_hash(stamp)
+        loaded, stamp, digest = _read(stale.model.path)
         if digest == stale.digest:
             stale.stamp = stamp
             return stale
@@ -198,6 +191,16 @@ class Loader:
 
     def __call__(self, path):
         return in_worker(self.description).model(path)
+
+
+def _read(name_or_path) -> tuple:
+    """One reading of a model: the loaded model, the stamp of the files it was read from and
+    their content hash."""
+    from .model import load_model
+
+    loaded = load_model(name_or_path)
+    stamp = source_stamp(loaded)
+    return loaded, stamp, content_hash(stamp)
 
 
 def source_stamp(loaded) -> tuple:

@@ -704,8 +704,8 @@ def _run(data, columns, plan: StudyPlan, evaluators: dict, executor: Executor, s
                    for n in options.models}
         for n, ms in studies.items():
             ms.source, ms.prepared = plan.models[n].source, laws[n]
+        _require_usable(studies, path)       # before any figure of them is drawn
         stages.publish("studies", studies)   # figures that need only these are drawn meanwhile
-    _require_usable(studies, path)
     with stages.stage("statistics"):
         summaries = {n: _summarise(ms, options, model_block_length(ms, options), design) for n, ms in studies.items()}
         for n, ms in studies.items():
