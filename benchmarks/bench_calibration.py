@@ -34,6 +34,7 @@ Usage (from the repository root)::
     python benchmarks/bench_calibration.py [--seeds 100-115] [--workers 2] [--json out.json]
         [--fixed-blocks 1,10,40] [--model-error off]
     python benchmarks/bench_calibration.py --sampling-store /tmp/sampling --seeds 100-119 --truth-seeds 1000-1099
+        [--diagnose]
 """
 
 from __future__ import annotations
@@ -175,6 +176,12 @@ def _sampling_table(parser: argparse.ArgumentParser, args) -> int:
     bench_sampling.print_table(table, args.seeds)
     if args.json:
         args.json.write_text(json.dumps(table, indent=1))
+    if args.diagnose:
+        if args.truth_seeds is None:
+            parser.error("--diagnose needs --truth-seeds (the seeds that are pooled)")
+        d = bench_sampling.diagnose(args.sampling_store, list(bench_sampling.GENERATORS), args.seeds,
+                                    args.truth_seeds, "hoffmann_coulomb")
+        bench_sampling.print_diagnosis(d, args.seeds)
     return 0
 
 
@@ -226,6 +233,9 @@ def main() -> int:
                         help="print the calibration table of bench_sampling.py for the runs stored in DIR")
     parser.add_argument("--truth-seeds", type=parse_seeds, default=None, metavar="SEEDS",
                         help="with --sampling-store: the stored seeds whose mean P is the truth (default: all)")
+    parser.add_argument("--diagnose", action="store_true",
+                        help="with --sampling-store: also print why each generator's interval is conservative or "
+                             "narrow (bench_sampling.py --diagnose)")
     args = parser.parse_args()
     if args.sampling_store is not None:
         return _sampling_table(parser, args)

@@ -248,6 +248,117 @@ def analyse(store: Path, generators: list[str], seeds: list[int], truth_seeds: l
     return out
 
 
+def _records(store: Path, gen: str, name: str, seeds: list[int]) -> dict:
+    """Per stored seed of ``gen``: P, the restricted log-likelihood and Var(P) of every grid model and
+    the posterior weights (:func:`modelgen.uq.longrun.posterior`, current code)."""
+    from modelgen.uq import longrun
+
+    out = {}
+    for s in seeds:
+        if not (store / f"{gen}-{s}.npz").exists():
+            continue
+        arrays = np.load(store / f"{gen}-{s}.npz")
+        x, design = arrays[f"{name}__nominal"], arrays["design"]
+        keep = np.isfinite(x)
+        post = longrun.posterior(x[keep], design[keep], seed=0)
+        out[s] = {"p": float(np.mean(x[keep] < 0.0)), "loglik": post["loglik"], "variance": post["variance"],
+                  "weight": post["weight"], "grid": post["grid"]}
+    return out
+
+
+def _summary_se(rec: dict, how: str) -> float:
+    """One record's standard error from its posterior: the most likely model's, a posterior quantile
+    of the variance or its posterior mean."""
+    from modelgen.uq.longrun import _weighted_quantile
+
+    V, w = rec["variance"], rec["weight"]
+    if how == "most likely":
+        return math.sqrt(V[int(np.argmax(w))])
+    if how == "mean":
+        return math.sqrt(float(np.dot(w, V)))
+    return math.sqrt(_weighted_quantile(V, w, float(how.split()[-1])))
+
+
+SUMMARIES = ("most likely", "quantile 0.5", "mean", "quantile 0.75")
+
+
+def _pooled(records: dict, truth_seeds: list[int]) -> int:
+    """The grid model with the largest restricted likelihood summed over the truth seeds (the
+    generator's own model, as far as the grid can hold it)."""
+    return int(np.argmax(sum(records[s]["loglik"] for s in truth_seeds if s in records)))
+
+
+def _oracle(records: dict, pooled: dict, seeds: list[int], truth: float) -> dict:
+    """The standard error a record gets when its posterior may only choose among the generators'
+    pooled models (equal prior weights; the posterior mean of Var(P)), its ratio and coverage
+    (normal quantile) on ``seeds``."""
+    idx = np.array(sorted(set(pooled.values())))
+    p = np.array([records[s]["p"] for s in seeds])
+    se = []
+    for s in seeds:
+        ll = records[s]["loglik"][idx]
+        w = np.exp(ll - ll.max())
+        se.append(math.sqrt(float(np.dot(w / w.sum(), records[s]["variance"][idx]))))
+    se = np.array(se)
+    return {"ratio": float(p.std(ddof=1) / se.mean()), "cover": float(np.mean(np.abs(p - truth) <= 1.96 * se))}
+
+
+def _discrimination(ra: dict, rb: dict, ia: int, ib: int, seeds: list[int]) -> dict:
+    """How one record tells two generators apart: the log likelihood ratio of b's pooled model to
+    a's on each of a's and b's records; misclassified = the mean share on the wrong side of 0 (the
+    Neyman-Pearson test between the two models, the most powerful there is)."""
+    la = np.array([ra[s]["loglik"][ib] - ra[s]["loglik"][ia] for s in seeds if s in ra])
+    lb = np.array([rb[s]["loglik"][ib] - rb[s]["loglik"][ia] for s in seeds if s in rb])
+    return {"misclassified": float(0.5 * (np.mean(la > 0) + np.mean(lb < 0))),
+            "median_log_lr": [float(np.median(la)), float(np.median(lb))]}
+
+
+def diagnose(store: Path, generators: list[str], seeds: list[int], truth_seeds: list[int], name: str) -> dict:
+    """Why an interval is conservative or narrow, generator by generator (see ``--diagnose``)."""
+    recs = {g: _records(store, g, name, sorted(set(seeds) | set(truth_seeds))) for g in generators}
+    recs = {g: r for g, r in recs.items() if r}
+    pooled = {g: _pooled(r, truth_seeds) for g, r in recs.items()}
+    out = {"generators": {}, "discrimination": {}}
+    for g, r in recs.items():
+        truth_p = np.array([r[s]["p"] for s in truth_seeds if s in r])
+        used = [s for s in seeds if s in r]
+        p = np.array([r[s]["p"] for s in used])
+        grid = r[used[0]]["grid"]
+        own = np.array([r[s]["variance"][pooled[g]] for s in truth_seeds if s in r])
+        out["generators"][g] = {
+            "true_spread": float(truth_p.std(ddof=1)), "spread": float(p.std(ddof=1)), "k": len(used),
+            "pooled_model": dict(zip(("tau_short", "share_short", "tau_long", "share_long"),
+                                     map(float, grid[pooled[g]]))),
+            "pooled_model_se": float(math.sqrt(own.mean())),
+            "ratio": {how: float(p.std(ddof=1) / np.mean([_summary_se(r[s], how) for s in used]))
+                      for how in SUMMARIES},
+            "oracle": _oracle(r, pooled, used, float(truth_p.mean()))}
+    for a in recs:
+        for b in recs:
+            if a < b:
+                out["discrimination"][f"{a} / {b}"] = _discrimination(recs[a], recs[b], pooled[a], pooled[b],
+                                                                      truth_seeds)
+    return out
+
+
+def print_diagnosis(d: dict, seeds: list[int]) -> None:
+    print(f"diagnosis of the sequence model's standard error, seeds {seeds[0]}..{seeds[-1]} (pooled over the truth "
+          f"seeds: the grid model with the largest restricted likelihood summed over them)")
+    print(f"{'generator':<13}{'true sd':>8}{'pooled model (tau_s, share_s, tau_l, share_l)':>48}{'its se':>8}  "
+          + "".join(f"{'ratio, ' + h:>22}" for h in SUMMARIES) + f"{'oracle ratio/cover':>20}")
+    for g, e in d["generators"].items():
+        m = e["pooled_model"]
+        model = f"({m['tau_short']:.2g}, {m['share_short']:.1f}, {m['tau_long']:.3g}, {m['share_long']:.1f})"
+        print(f"{g:<13}{100 * e['true_spread']:>8.2f}{model:>48}{100 * e['pooled_model_se']:>8.2f}  "
+              + "".join(f"{e['ratio'][h]:>22.2f}" for h in SUMMARIES)
+              + f"{e['oracle']['ratio']:>14.2f}/{e['oracle']['cover']:.2f}")
+    print("one record's likelihood ratio between two generators' pooled models (truth seeds): share of records "
+          "closer to the other generator's model, median log LR (b : a) on a's and on b's records")
+    for pair, e in d["discrimination"].items():
+        print(f"  {pair:<26} misclassified {e['misclassified']:.2f}, median log LR "
+              f"{e['median_log_lr'][0]:+.2f} / {e['median_log_lr'][1]:+.2f}")
+
+
 def print_table(table: dict, seeds: list[int]) -> None:
     print(f"calibration of the sampling interval of P(stable), seeds {seeds[0]}..{seeds[-1]}: ratio = spread of "
           f"P over the seeds / mean reported s.e. (accepted {ACCEPT_RATIO[0]}..{ACCEPT_RATIO[1]}), true = spread over "
@@ -296,6 +407,10 @@ def main() -> int:
     parser.add_argument("--redesign", action="store_true", help="bring the stored runs' design covariates up to "
                         "the current version (regenerates each procedure in memory)")
     parser.add_argument("--analyse", action="store_true", help="print the calibration table of the stored runs")
+    parser.add_argument("--diagnose", action="store_true", help="print why the sequence model's standard error is "
+                        "conservative or narrow: the generators' pooled models and their standard error, the ratio "
+                        "of each posterior summary, an oracle that knows the pooled models, and how well one record "
+                        "tells two generators apart (the truth seeds pool)")
     parser.add_argument("--json", type=Path, help="also write the table to this file")
     parser.add_argument("--generators", default=",".join(GENERATORS))
     parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("100-119"))
@@ -320,6 +435,13 @@ def main() -> int:
         print_table(table, args.seeds)
         if args.json:
             args.json.write_text(json.dumps(table, indent=1))
+    if args.diagnose:
+        if args.truth_seeds is None:
+            parser.error("--diagnose needs --truth-seeds (the seeds that are pooled)")
+        d = diagnose(args.store, generators, args.seeds, args.truth_seeds, args.models.split(",")[0])
+        print_diagnosis(d, args.seeds)
+        if args.json:
+            args.json.with_suffix(".diagnosis.json").write_text(json.dumps(d, indent=1))
     return 0
 
 

@@ -262,3 +262,39 @@ def test_a_short_record_with_a_wide_design_keeps_degrees_of_freedom():
     assert np.std(resid) > 0.5 * np.std(margins - margins.mean())      # not an exact fit
     out = longrun.long_run(margins, design=design)
     assert np.isfinite(out.std) and 0 < out.lo < out.hi < 1
+
+
+def test_pooled_restricted_likelihoods_find_the_memory_one_record_cannot(monkeypatch):
+    """``posterior()["loglik"]`` is each grid model's restricted log-likelihood of the record's own
+    scores (the Kalman filter's, no prior), so records of one procedure pool by adding them
+    (``bench_sampling.py --diagnose``): 24 records of 300 applications with a long memory of 60
+    (share 0.4) and a design column pool to the true long memory within one grid step and the true
+    share within one share step, while single records scatter over the grid."""
+    monkeypatch.setattr(longrun, "MC_DRAWS", 200)
+    monkeypatch.setattr(longrun, "SHARE_STEP", 0.2)
+    rng = np.random.default_rng(3)
+    n, tau, share = 300, 60.0, 0.4
+    design = np.linspace(-1.0, 1.0, n)[:, None]
+    total, single = 0.0, []
+    for k in range(24):
+        x = 0.5 * design[:, 0] + _ar1_plus_noise(rng, n, tau, share) - 0.2
+        post = longrun.posterior(x, design, seed=k)
+        total = total + post["loglik"]
+        single.append(post["grid"][int(np.argmax(post["loglik"]))])
+        if k == 0:                       # the same numbers as the likelihood of the record's own scores
+            y = np.arcsinh(x / np.median(np.abs(x)))
+            _, resid, X = longrun._residual_model(y, design)
+            ll, _ = longrun.reml_loglik(longrun.normal_scores(resid), longrun._full_rank(X), *post["grid"].T)
+            np.testing.assert_allclose(post["loglik"], ll, rtol=1e-12, atol=1e-9)
+            # the weights are likelihood x prior
+            lw = ll + np.log(longrun.model_prior(post["grid"]))
+            np.testing.assert_allclose(post["weight"], np.exp(lw - lw.max()) / np.exp(lw - lw.max()).sum(),
+                                       rtol=1e-9, atol=1e-15)
+    grid = post["grid"]
+    best = grid[int(np.argmax(total))]
+    longs = np.unique(grid[:, 2])
+    step = longs[1] / longs[0]
+    assert tau / step <= best[2] <= tau * step, best
+    assert abs(best[3] - share) <= 0.2 + 1e-9, best
+    single = np.array(single)
+    assert np.mean((single[:, 3] < 1e-9) | (np.abs(np.log(single[:, 2] / tau)) > np.log(step))) > 0.2

@@ -554,8 +554,9 @@ def _grid_variance(ts, ss, tl, sl, n: int, q: float) -> np.ndarray:
 def posterior(x: np.ndarray, D: np.ndarray | None, seed: int = 0) -> dict:
     """The posterior over the model grid of the finite margins ``x`` (n,) with design ``D``:
     ``grid`` (G, 4), ``weight`` (G,), ``variance`` (G,) of P(stable) under each model, ``q``
-    (P clipped to [1/2n, 1 - 1/2n]), ``best`` (index of the most likely model) and
-    ``threshold_factor``."""
+    (P clipped to [1/2n, 1 - 1/2n]), ``best`` (index of the most likely model),
+    ``threshold_factor`` and ``loglik`` (G,), the restricted log-likelihood of each model (no
+    prior; records of the same procedure can be pooled by adding theirs)."""
     n = x.size
     p = float(np.mean(x < 0.0))
     scale = float(np.median(np.abs(x)))
@@ -579,7 +580,8 @@ def posterior(x: np.ndarray, D: np.ndarray | None, seed: int = 0) -> dict:
     common = float(np.var((sims < special.ndtri(q)).mean(axis=1), ddof=1))
     factor = het / common if common > 0 else 1.0
     V = np.minimum(var_common * factor, q * (1.0 - q))
-    return {"grid": grid, "weight": w, "variance": V, "q": q, "best": best, "threshold_factor": factor}
+    return {"grid": grid, "weight": w, "variance": V, "q": q, "best": best, "threshold_factor": factor,
+            "loglik": loglik}
 
 
 def long_run(margins, *, level: float = 0.95, seed: int = 0, design: np.ndarray | None = None) -> LongRun:
