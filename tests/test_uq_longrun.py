@@ -298,3 +298,40 @@ def test_pooled_restricted_likelihoods_find_the_memory_one_record_cannot(monkeyp
     assert abs(best[3] - share) <= 0.2 + 1e-9, best
     single = np.array(single)
     assert np.mean((single[:, 3] < 1e-9) | (np.abs(np.log(single[:, 2] / tau)) > np.log(step))) > 0.2
+
+
+def test_diagnosis_pools_each_generator_and_tells_them_apart(tmp_path, monkeypatch):
+    """``bench_sampling.diagnose`` on a store of two known generators (independent scores, and a
+    long memory of 60 applications with share 0.6; 300 applications, 16 seeds each): each pooled
+    model is its own generator's (no long component / a long memory within two grid steps of 60), the
+    pooled model's standard error of the memory generator is several times the independent one's
+    and equals the spread of P over the seeds, and one record's likelihood ratio rarely sides with the
+    wrong generator."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import bench_sampling
+
+    monkeypatch.setattr(longrun, "MC_DRAWS", 200)
+    monkeypatch.setattr(longrun, "SHARE_STEP", 0.2)
+    rng = np.random.default_rng(8)
+    n, design = 300, np.linspace(-1.0, 1.0, 300)[:, None]
+    for seed in range(16):
+        for gen, x in (("iid", rng.standard_normal(n)), ("memory", _ar1_plus_noise(rng, n, 60.0, 0.6))):
+            np.savez(tmp_path / f"{gen}-{seed}.npz", hoffmann_coulomb__nominal=x + 0.3 * design[:, 0] - 0.1,
+                     design=design, design_version=np.array(bench_sampling.DESIGN_VERSION))
+    seeds = list(range(16))
+    d = bench_sampling.diagnose(tmp_path, ["iid", "memory"], seeds, seeds, "hoffmann_coulomb")
+    iid, mem = d["generators"]["iid"], d["generators"]["memory"]
+    assert iid["pooled_model"]["share_long"] < 1e-9
+    longs = np.unique(longrun.model_grid(n)[:, 2])
+    step = longs[1] / longs[0]
+    assert 60.0 / step ** 2 <= mem["pooled_model"]["tau_long"] <= 60.0 * step ** 2      # 88.9 on this grid
+    # where the model class is right the pooled model's standard error is the spread over the seeds (the
+    # spread of 16 seeds is known to about +-18 %): 18.5 against 17.2 pp here
+    assert 0.75 <= mem["pooled_model_se"] / mem["true_spread"] <= 1.33
+    assert mem["pooled_model"]["share_long"] >= 0.4 - 1e-9
+    assert mem["pooled_model_se"] > 2.0 * iid["pooled_model_se"]
+    assert d["discrimination"]["iid / memory"]["misclassified"] <= 0.1
+    assert set(iid["ratio"]) == set(bench_sampling.SUMMARIES)
