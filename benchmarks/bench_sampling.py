@@ -41,6 +41,17 @@ Usage (from the repository root)::
     python benchmarks/bench_sampling.py --run --generators default --seeds 100-119 --store /tmp/sampling-study
     python benchmarks/bench_sampling.py --analyse --store /tmp/sampling --seeds 100-119 --truth-seeds 1000-1099
         [--json table.json]
+    python benchmarks/bench_sampling.py --diagnose --models hoffmann_coulomb --store /tmp/sampling --seeds 100-119
+        --truth-seeds 1000-1099
+
+``--diagnose`` asks why a generator's interval is conservative or narrow. Per generator it adds
+the restricted log-likelihoods of the truth seeds' records, which pools them into the
+generator's own model as far as the grid holds it. It prints that model's standard error
+against the true spread (is the model class right?) and the ratio of each summary of the
+records' posteriors (most likely model, median, mean, 75 % quantile: is it the summary or the
+prior?). It adds an oracle whose posterior may only choose among the generators' pooled models,
+and, per pair of generators, how often one record's likelihood ratio between their pooled models
+sides with the wrong one (can one record tell them apart at all?).
 """
 
 from __future__ import annotations

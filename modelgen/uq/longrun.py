@@ -52,7 +52,11 @@ The tuned constants (``NO_LONG_MEMORY``, ``SUMMARY_QUANTILE``, ``MAX_SE_BAND``) 
 on seeds 0-19 of ``benchmarks/bench_sampling.py`` and are reported on seeds 100-119 and
 1000-1099; the t interval has no constant of its own. Judged against the generators'
 expected P(stable) (the mean of seeds 1000-1099), the 80 headline intervals of seeds 0-19
-held it 77 times with the t interval and 72 times with the normal one.
+held it 77 times with the t interval and 72 times with the normal one. Why the default
+generator's interval stays conservative while the others are calibrated (``bench_sampling.py
+--diagnose``, docs/study.md): one record of 461 applications cannot tell a memory of 33
+applications from one of 90 (the likelihood ratio between the two generators' pooled models
+sides with the wrong one in 31 % of records), so no single summary of its posterior fits both.
 Seeded (the Monte Carlo of the threshold correction): identical numbers for one seed.
 """
 
