@@ -262,3 +262,76 @@ def test_a_short_record_with_a_wide_design_keeps_degrees_of_freedom():
     assert np.std(resid) > 0.5 * np.std(margins - margins.mean())      # not an exact fit
     out = longrun.long_run(margins, design=design)
     assert np.isfinite(out.std) and 0 < out.lo < out.hi < 1
+
+
+def test_pooled_restricted_likelihoods_find_the_memory_one_record_cannot(monkeypatch):
+    """``posterior()["loglik"]`` is each grid model's restricted log-likelihood of the record's own
+    scores (the Kalman filter's, no prior), so records of one procedure pool by adding them
+    (``bench_sampling.py --diagnose``): 24 records of 300 applications with a long memory of 60
+    (share 0.4) and a design column pool to the true long memory within one grid step and the true
+    share within one share step, while single records scatter over the grid."""
+    monkeypatch.setattr(longrun, "MC_DRAWS", 200)
+    monkeypatch.setattr(longrun, "SHARE_STEP", 0.2)
+    rng = np.random.default_rng(3)
+    n, tau, share = 300, 60.0, 0.4
+    design = np.linspace(-1.0, 1.0, n)[:, None]
+    total, single = 0.0, []
+    for k in range(24):
+        x = 0.5 * design[:, 0] + _ar1_plus_noise(rng, n, tau, share) - 0.2
+        post = longrun.posterior(x, design, seed=k)
+        total = total + post["loglik"]
+        single.append(post["grid"][int(np.argmax(post["loglik"]))])
+        if k == 0:                       # the same numbers as the likelihood of the record's own scores
+            y = np.arcsinh(x / np.median(np.abs(x)))
+            _, resid, X = longrun._residual_model(y, design)
+            ll, _ = longrun.reml_loglik(longrun.normal_scores(resid), longrun._full_rank(X), *post["grid"].T)
+            np.testing.assert_allclose(post["loglik"], ll, rtol=1e-12, atol=1e-9)
+            # the weights are likelihood x prior
+            lw = ll + np.log(longrun.model_prior(post["grid"]))
+            np.testing.assert_allclose(post["weight"], np.exp(lw - lw.max()) / np.exp(lw - lw.max()).sum(),
+                                       rtol=1e-9, atol=1e-15)
+    grid = post["grid"]
+    best = grid[int(np.argmax(total))]
+    longs = np.unique(grid[:, 2])
+    step = longs[1] / longs[0]
+    assert tau / step <= best[2] <= tau * step, best
+    assert abs(best[3] - share) <= 0.2 + 1e-9, best
+    single = np.array(single)
+    assert np.mean((single[:, 3] < 1e-9) | (np.abs(np.log(single[:, 2] / tau)) > np.log(step))) > 0.2
+
+
+def test_diagnosis_pools_each_generator_and_tells_them_apart(tmp_path, monkeypatch):
+    """``bench_sampling.diagnose`` on a store of two known generators (independent scores, and a
+    long memory of 60 applications with share 0.6; 300 applications, 16 seeds each): each pooled
+    model is its own generator's (no long component / a long memory within two grid steps of 60), the
+    pooled model's standard error of the memory generator is several times the independent one's
+    and equals the spread of P over the seeds, and one record's likelihood ratio rarely sides with the
+    wrong generator."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import bench_sampling
+
+    monkeypatch.setattr(longrun, "MC_DRAWS", 200)
+    monkeypatch.setattr(longrun, "SHARE_STEP", 0.2)
+    rng = np.random.default_rng(8)
+    n, design = 300, np.linspace(-1.0, 1.0, 300)[:, None]
+    for seed in range(16):
+        for gen, x in (("iid", rng.standard_normal(n)), ("memory", _ar1_plus_noise(rng, n, 60.0, 0.6))):
+            np.savez(tmp_path / f"{gen}-{seed}.npz", hoffmann_coulomb__nominal=x + 0.3 * design[:, 0] - 0.1,
+                     design=design, design_version=np.array(bench_sampling.DESIGN_VERSION))
+    seeds = list(range(16))
+    d = bench_sampling.diagnose(tmp_path, ["iid", "memory"], seeds, seeds, "hoffmann_coulomb")
+    iid, mem = d["generators"]["iid"], d["generators"]["memory"]
+    assert iid["pooled_model"]["share_long"] < 1e-9
+    longs = np.unique(longrun.model_grid(n)[:, 2])
+    step = longs[1] / longs[0]
+    assert 60.0 / step ** 2 <= mem["pooled_model"]["tau_long"] <= 60.0 * step ** 2      # 88.9 on this grid
+    # where the model class is right the pooled model's standard error is the spread over the seeds (the
+    # spread of 16 seeds is known to about +-18 %): 18.5 against 17.2 pp here
+    assert 0.75 <= mem["pooled_model_se"] / mem["true_spread"] <= 1.33
+    assert mem["pooled_model"]["share_long"] >= 0.4 - 1e-9
+    assert mem["pooled_model_se"] > 2.0 * iid["pooled_model_se"]
+    assert d["discrimination"]["iid / memory"]["misclassified"] <= 0.1
+    assert set(iid["ratio"]) == set(bench_sampling.SUMMARIES)

@@ -52,7 +52,11 @@ The tuned constants (``NO_LONG_MEMORY``, ``SUMMARY_QUANTILE``, ``MAX_SE_BAND``) 
 on seeds 0-19 of ``benchmarks/bench_sampling.py`` and are reported on seeds 100-119 and
 1000-1099; the t interval has no constant of its own. Judged against the generators'
 expected P(stable) (the mean of seeds 1000-1099), the 80 headline intervals of seeds 0-19
-held it 77 times with the t interval and 72 times with the normal one.
+held it 77 times with the t interval and 72 times with the normal one. Why the default
+generator's interval stays conservative while the others are calibrated (``bench_sampling.py
+--diagnose``, docs/study.md): one record of 461 applications cannot tell a memory of 33
+applications from one of 90 (the likelihood ratio between the two generators' pooled models
+sides with the wrong one in 31 % of records), so no single summary of its posterior fits both.
 Seeded (the Monte Carlo of the threshold correction): identical numbers for one seed.
 """
 
@@ -554,8 +558,9 @@ def _grid_variance(ts, ss, tl, sl, n: int, q: float) -> np.ndarray:
 def posterior(x: np.ndarray, D: np.ndarray | None, seed: int = 0) -> dict:
     """The posterior over the model grid of the finite margins ``x`` (n,) with design ``D``:
     ``grid`` (G, 4), ``weight`` (G,), ``variance`` (G,) of P(stable) under each model, ``q``
-    (P clipped to [1/2n, 1 - 1/2n]), ``best`` (index of the most likely model) and
-    ``threshold_factor``."""
+    (P clipped to [1/2n, 1 - 1/2n]), ``best`` (index of the most likely model),
+    ``threshold_factor`` and ``loglik`` (G,), the restricted log-likelihood of each model (no
+    prior; records of the same procedure can be pooled by adding theirs)."""
     n = x.size
     p = float(np.mean(x < 0.0))
     scale = float(np.median(np.abs(x)))
@@ -579,7 +584,8 @@ def posterior(x: np.ndarray, D: np.ndarray | None, seed: int = 0) -> dict:
     common = float(np.var((sims < special.ndtri(q)).mean(axis=1), ddof=1))
     factor = het / common if common > 0 else 1.0
     V = np.minimum(var_common * factor, q * (1.0 - q))
-    return {"grid": grid, "weight": w, "variance": V, "q": q, "best": best, "threshold_factor": factor}
+    return {"grid": grid, "weight": w, "variance": V, "q": q, "best": best, "threshold_factor": factor,
+            "loglik": loglik}
 
 
 def long_run(margins, *, level: float = 0.95, seed: int = 0, design: np.ndarray | None = None) -> LongRun:
