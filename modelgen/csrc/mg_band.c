@@ -53,3 +53,75 @@ long mg_pentadiag_solve(long n, long nrhs, const double *ab, double *b, double *
     }
     return 0;
 }
+
+/* The band (|i - j| <= 2) of M = A^-1 W A^-1 for the same A (lower band form ab, as above)
+ * and W = diag(w) (w NULL: the identity): the covariance of the smoothed noise A^-1 W n for
+ * white n of unit variance, exactly, without forming A^-1 (modelgen.identify.tvr).
+ *
+ * M = -d/db (A + b W)^-1 at b = 0. The band of (A + b W)^-1 is Takahashi's recursion on the
+ * factorisation A + b W = L D L^T (L unit lower, bandwidth 2): Z_ij = [i = j]/D_i -
+ * sum_{k = i+1}^{i+2} L_ki Z_kj for j >= i, from the last row up; it touches only the band.
+ * Both the factorisation and the recursion are differentiated in b (forward mode, exact).
+ *
+ * out: (3, n) row-major: out[0][i] = M[i][i], out[1][i] = M[i][i+1] (0 for i = n-1),
+ *      out[2][i] = M[i][i+2] (0 for i >= n-2).
+ * work: 6 n doubles. Returns 0, or j + 1 when the leading minor of order j + 1 is not
+ * positive. */
+long mg_pentadiag_noise_band(long n, const double *ab, const double *w, double *out, double *work)
+{
+    const double *a0 = ab, *a1 = ab + n, *a2 = ab + 2 * n;
+    double *D = work, *l1 = work + n, *l2 = work + 2 * n;          /* D_j, L[j+1][j], L[j+2][j] */
+    double *dD = work + 3 * n, *dl1 = work + 4 * n, *dl2 = work + 5 * n;   /* their b-derivatives */
+    double *m0 = out, *m1 = out + n, *m2 = out + 2 * n;
+    for (long j = 0; j < n; ++j) {
+        double p1 = 0.0, p2 = 0.0, q = 0.0, D1 = 0.0, D2 = 0.0;
+        double dp1 = 0.0, dp2 = 0.0, dq = 0.0, dD1 = 0.0, dD2 = 0.0;
+        if (j >= 1) {
+            p1 = l1[j - 1]; dp1 = dl1[j - 1]; q = l2[j - 1]; dq = dl2[j - 1];
+            D1 = D[j - 1]; dD1 = dD[j - 1];
+        }
+        if (j >= 2) {
+            p2 = l2[j - 2]; dp2 = dl2[j - 2]; D2 = D[j - 2]; dD2 = dD[j - 2];
+        }
+        double d = a0[j] - D1 * p1 * p1 - D2 * p2 * p2;
+        if (!(d > 0.0))
+            return j + 1;
+        double dd = (w ? w[j] : 1.0) - dD1 * p1 * p1 - 2.0 * D1 * p1 * dp1 - dD2 * p2 * p2 - 2.0 * D2 * p2 * dp2;
+        double r = 1.0 / d;
+        D[j] = d;
+        dD[j] = dd;
+        if (j + 1 < n) {
+            double num = a1[j] - D1 * q * p1;
+            double dnum = -(dD1 * q * p1 + D1 * dq * p1 + D1 * q * dp1);
+            l1[j] = num * r;
+            dl1[j] = (dnum - l1[j] * dd) * r;
+        } else {
+            l1[j] = dl1[j] = 0.0;
+        }
+        if (j + 2 < n) {
+            l2[j] = a2[j] * r;
+            dl2[j] = -l2[j] * dd * r;
+        } else {
+            l2[j] = dl2[j] = 0.0;
+        }
+    }
+    /* Z[i+1][i+1], Z[i+1][i+2], Z[i+2][i+2] and their derivatives, rolled up the rows */
+    double z0a = 0.0, z1a = 0.0, z0b = 0.0, dz0a = 0.0, dz1a = 0.0, dz0b = 0.0;
+    for (long i = n - 1; i >= 0; --i) {
+        double c1 = l1[i], c2 = l2[i], dc1 = dl1[i], dc2 = dl2[i];
+        double z2 = -(c1 * z1a + c2 * z0b);
+        double dz2 = -(dc1 * z1a + c1 * dz1a + dc2 * z0b + c2 * dz0b);
+        double z1 = -(c1 * z0a + c2 * z1a);
+        double dz1 = -(dc1 * z0a + c1 * dz0a + dc2 * z1a + c2 * dz1a);
+        double r = 1.0 / D[i];
+        double z0 = r - (c1 * z1 + c2 * z2);
+        double dz0 = -dD[i] * r * r - (dc1 * z1 + c1 * dz1 + dc2 * z2 + c2 * dz2);
+        m0[i] = -dz0;
+        m1[i] = -dz1;
+        m2[i] = -dz2;
+        z0b = z0a; dz0b = dz0a;
+        z0a = z0; dz0a = dz0;
+        z1a = z1; dz1a = dz1;
+    }
+    return 0;
+}

@@ -22,8 +22,9 @@ One banded solve per coefficient and column (O(n) each).
 Errors in variables. The library is evaluated on *smoothed* states and inputs, whose noise
 ``δu_s`` enters the regressors too; at second order it biases the coefficients by
 ``(ΘᵀΘ)⁻¹ (E[ΔΘᵀ Δu̇_j] − E[ΔΘᵀ ΔΘ] ξ_j)`` (attenuation), with ``ΔΘ = Σ_s ∂Θ/∂s ⊙ δu_s``.
-:func:`regressor_noise_bias` estimates it with the smoothed noise's variance per sample
-from a fixed set of noise draws propagated through the same linear responses. Evaluated
+:func:`regressor_noise_bias` computes it with the smoothed noise's variance per sample and
+its covariance with its own derivative taken exactly from the band of ``H_s⁻¹ W_s² H_s⁻¹``
+(:func:`.tvr.noise_band`, O(n) per column, no draws). Evaluated
 at the attenuated estimate, it is a lower bound of the bias's size. It is negligible when the states move far more than
 their smoothing noise in every direction the regression uses, and dominant when a
 parameter lives in a nearly collinear direction (a fast relaxation that keeps a state
@@ -37,9 +38,10 @@ standard error, docs/identification.md *Standard errors*).
 from __future__ import annotations
 
 import numpy as np
-from .tvr import gradient_matrix, solve_banded
+from .tvr import gradient_matrix, noise_band, solve_banded
 
-__all__ = ["equation_error_meat", "library_slopes", "regressor_noise_bias"]
+__all__ = ["equation_error_meat", "library_slopes", "regressor_noise_bias", "regressor_noise_bias_sampled",
+           "smoothed_noise_moments"]
 
 
 def coloured(P: np.ndarray, phi: float) -> np.ndarray:
@@ -117,23 +119,46 @@ def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.n
     return meat
 
 
-#: noise draws of :func:`regressor_noise_bias` (fixed seed: the estimate is reproducible); 4 instead of
-#: 16 leave the default study and the stop-braking rejections unchanged and take identification
-#: 9.2 -> 7.2 s of a warm default study (cProfile: the draws' random numbers and banded solves)
-BIAS_DRAWS = 4
+def smoothed_noise_moments(H: np.ndarray, weights: np.ndarray | None, sigma: float, dt: float):
+    """Exact second moments of one column's smoothed noise ``d = H⁻¹ W f`` (f white, σ per
+    sample): its variance ``E[d_t²]`` and its covariance ``E[d_t (G d)_t]`` with its own
+    derivative (:func:`.tvr.gradient_matrix`), each (n,). Both are entries of ``M = H⁻¹ W²
+    H⁻¹`` near the diagonal (:func:`.tvr.noise_band`): ``E[d_t²] = σ² M_tt`` and
+    ``E[d_t (G d)_t] = σ² Σ_k G_tk M_kt`` (central differences: ``(M_t,t+1 − M_t-1,t) / 2dt``,
+    one-sided with ``M_00, M_01, M_02`` at the ends)."""
+    m0, m1, m2 = noise_band(H, None if weights is None else weights * weights)
+    n = m0.size
+    g = np.empty(n)
+    g[1:-1] = m1[1:-1] - m1[:-2]
+    g[0] = -3.0 * m0[0] + 4.0 * m1[0] - m2[0]
+    g[-1] = 3.0 * m0[-1] - 4.0 * m1[-2] + m2[-3]
+    s2 = sigma * sigma
+    return s2 * m0, (s2 / (2.0 * dt)) * g
 
 
 def regressor_noise_bias(lib, values: dict, coefs: list, rows: np.ndarray, smoothers: dict, noise: dict,
-                         dt: float, rcond: float, draws: int = BIAS_DRAWS, slopes: dict | None = None) -> list:
+                         dt: float, rcond: float, slopes: dict | None = None) -> list:
     """Per rate: the coefficients' bias (k_j,) from the smoothed regressors' noise (errors in
     variables, module doc). Each column's noise (level ``noise``) is independent, so only
     its smoothed variance ``v_s(t)`` and the covariance ``c_s(t)`` with its own smoothed
-    derivative enter; both are estimated over ``draws`` noise vectors propagated through the
-    column's smoother ``smoothers`` (as :func:`equation_error_meat`)."""
-    if slopes is None:
-        slopes = library_slopes(lib, values, smoothers, noise)
+    derivative enter; both are computed exactly from the column's smoother ``smoothers`` (as
+    :func:`equation_error_meat`) by :func:`smoothed_noise_moments`.
+    :func:`regressor_noise_bias_sampled` is the same expectation by Monte Carlo (the
+    reference it is tested against)."""
+    moments = {name: smoothed_noise_moments(H, weights, noise[name], dt)
+               for name, (H, weights) in smoothers.items() if noise.get(name, 0.0) > 0 and name in values}
+    return _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothers, noise)
+
+
+def regressor_noise_bias_sampled(lib, values: dict, coefs: list, rows: np.ndarray, smoothers: dict, noise: dict,
+                                 dt: float, rcond: float, draws: int = 4, slopes: dict | None = None,
+                                 seed: int = 0) -> list:
+    """:func:`regressor_noise_bias` with the moments estimated from ``draws`` noise vectors
+    (fixed ``seed``) propagated through each column's smoother: the previous implementation,
+    kept as the reference (tests, ``benchmarks/bench_eiv_bias.py``); it converges to the exact
+    one as ``1/sqrt(draws)``."""
     n = rows.size
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(seed)
     G = gradient_matrix(n, dt)
     moments = {}
     for name, (H, weights) in smoothers.items():
@@ -142,7 +167,16 @@ def regressor_noise_bias(lib, values: dict, coefs: list, rows: np.ndarray, smoot
             continue
         f = sigma * rng.standard_normal((n, draws))
         d = solve_banded(H, f if weights is None else weights[:, None] * f)
-        moments[name] = (np.mean(d * d, axis=1)[rows], np.mean(d * (G @ d), axis=1)[rows])
+        moments[name] = (np.mean(d * d, axis=1), np.mean(d * (G @ d), axis=1))
+    return _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothers, noise)
+
+
+def _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothers, noise) -> list:
+    """``(ΘᵀΘ)⁻¹ (E[ΔΘᵀ Δu̇_j] − E[ΔΘᵀ ΔΘ] ξ_j)`` per rate over the regression ``rows`` from
+    each noisy column's ``moments`` (variance (n,), covariance with its derivative (n,))."""
+    if slopes is None:
+        slopes = library_slopes(lib, values, smoothers, noise)
+    moments = {name: (var[rows], cov[rows]) for name, (var, cov) in moments.items()}
     biases = []
     for j, state in enumerate(lib.states):
         theta = lib.evaluate(values, j)

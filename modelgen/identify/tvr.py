@@ -63,26 +63,39 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solveh_banded
 
-__all__ = ["differentiate", "smooth", "smooth_quadratic", "TVRInfo", "response", "gradient_matrix", "solve_banded"]
+__all__ = ["differentiate", "smooth", "smooth_quadratic", "TVRInfo", "response", "gradient_matrix", "solve_banded",
+           "noise_band"]
 
 
 @functools.lru_cache(maxsize=1)
-def _pentadiagonal():
-    """The compiled pentadiagonal solver (``csrc/mg_band.c``), or None without a C compiler."""
+def _band_library() -> dict:
+    """The compiled pentadiagonal routines (``csrc/mg_band.c``) by name, or {} without a C compiler."""
     import ctypes
 
     from modelgen import paths
     from modelgen.codegen.build import load_checked
 
     csrc = paths.csrc_dir()
+    long, ptr = ctypes.c_long, ctypes.c_void_p
     try:
         _, _, fns = load_checked("mg_band", [csrc / "mg_band.c"], [csrc],
-                                 {"mg_pentadiag_solve": [ctypes.c_long, ctypes.c_long] + [ctypes.c_void_p] * 3})
+                                 {"mg_pentadiag_solve": [long, long] + [ptr] * 3,
+                                  "mg_pentadiag_noise_band": [long] + [ptr] * 4})
     except Exception:  # no usable compiler: LAPACK (the same solution, slower at this bandwidth)
-        return None
-    fn = fns["mg_pentadiag_solve"]
-    fn.restype = ctypes.c_long
-    return fn
+        return {}
+    for fn in fns.values():
+        fn.restype = ctypes.c_long
+    return fns
+
+
+def _pentadiagonal():
+    """The compiled pentadiagonal solver, or None without a C compiler."""
+    return _band_library().get("mg_pentadiag_solve")
+
+
+def _noise_band_routine():
+    """The compiled band of ``A⁻¹ W A⁻¹`` (:func:`noise_band`), or None without a C compiler."""
+    return _band_library().get("mg_pentadiag_noise_band")
 
 
 def solve_banded(ab: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -105,6 +118,69 @@ def solve_banded(ab: np.ndarray, b: np.ndarray) -> np.ndarray:
     if fn(n, 1 if x.ndim == 1 else x.shape[1], a.ctypes.data, x.ctypes.data, work.ctypes.data):
         return solveh_banded(ab, b, lower=True, check_finite=False)
     return x
+
+
+def noise_band(ab: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """The band (3, n) of ``M = A⁻¹ W A⁻¹`` for a symmetric positive definite pentadiagonal
+    ``A`` (``ab`` (3, n) lower band form, as :func:`solve_banded`) and ``W = diag(weights)``
+    (None: the identity): ``M[i, i]``, ``M[i, i+1]`` and ``M[i, i+2]`` in rows 0, 1, 2 (zero
+    past the end). ``M`` is the covariance of a smoother's response ``A⁻¹ W n`` to white
+    noise ``n`` of unit variance (:func:`response`), so this is its exact variance and its
+    lag-1 and lag-2 covariances per sample, without a draw and without forming ``A⁻¹``.
+
+    ``M = -d/db (A + b W)⁻¹`` at b = 0, and the band of ``(A + b W)⁻¹`` is Takahashi's
+    recursion on the factorisation ``L D Lᵀ``, which touches only the band; both are
+    differentiated in b exactly (forward mode). O(n): compiled (``csrc/mg_band.c``), without
+    a C compiler the same recursion in Python (about 100 times slower). A matrix that is not
+    positive definite raises ``numpy.linalg.LinAlgError``."""
+    a = np.ascontiguousarray(ab, dtype=np.float64)
+    n = a.shape[1]
+    w = None if weights is None else np.ascontiguousarray(weights, dtype=np.float64)
+    fn = _noise_band_routine()
+    if fn is None:
+        return _noise_band_python(a, w)
+    out = np.empty((3, n))
+    work = np.empty(6 * n)
+    if fn(n, a.ctypes.data, None if w is None else w.ctypes.data, out.ctypes.data, work.ctypes.data):
+        raise np.linalg.LinAlgError("the smoother's matrix is not positive definite")
+    return out
+
+
+def _noise_band_python(a: np.ndarray, w: np.ndarray | None) -> np.ndarray:
+    """:func:`noise_band` without a compiler: the recursion of ``mg_pentadiag_noise_band``."""
+    n = a.shape[1]
+    a0, a1, a2 = a[0].tolist(), a[1].tolist(), a[2].tolist()
+    ws = [1.0] * n if w is None else w.tolist()
+    D, l1, l2, dD, dl1, dl2 = ([0.0] * (n + 2) for _ in range(6))   # index j + 2: zeros before row 0
+    for j in range(n):
+        p1, dp1, q, dq, D1, dD1 = l1[j + 1], dl1[j + 1], l2[j + 1], dl2[j + 1], D[j + 1], dD[j + 1]
+        p2, dp2, D2, dD2 = l2[j], dl2[j], D[j], dD[j]
+        d = a0[j] - D1 * p1 * p1 - D2 * p2 * p2
+        if not d > 0.0:
+            raise np.linalg.LinAlgError("the smoother's matrix is not positive definite")
+        dd = ws[j] - dD1 * p1 * p1 - 2.0 * D1 * p1 * dp1 - dD2 * p2 * p2 - 2.0 * D2 * p2 * dp2
+        D[j + 2], dD[j + 2] = d, dd
+        if j + 1 < n:
+            c = (a1[j] - D1 * q * p1) / d
+            l1[j + 2], dl1[j + 2] = c, (-(dD1 * q * p1 + D1 * dq * p1 + D1 * q * dp1) - c * dd) / d
+        if j + 2 < n:
+            c = a2[j] / d
+            l2[j + 2], dl2[j + 2] = c, -c * dd / d
+    out = np.zeros((3, n))
+    m0, m1, m2 = out
+    z0a = z1a = z0b = dz0a = dz1a = dz0b = 0.0
+    for i in range(n - 1, -1, -1):
+        c1, c2, dc1, dc2 = l1[i + 2], l2[i + 2], dl1[i + 2], dl2[i + 2]
+        z2 = -(c1 * z1a + c2 * z0b)
+        dz2 = -(dc1 * z1a + c1 * dz1a + dc2 * z0b + c2 * dz0b)
+        z1 = -(c1 * z0a + c2 * z1a)
+        dz1 = -(dc1 * z0a + c1 * dz0a + dc2 * z1a + c2 * dz1a)
+        d = D[i + 2]
+        z0 = 1.0 / d - (c1 * z1 + c2 * z2)
+        dz0 = -dD[i + 2] / (d * d) - (dc1 * z1 + c1 * dz1 + dc2 * z2 + c2 * dz2)
+        m0[i], m1[i], m2[i] = -dz0, -dz1, -dz2
+        z0b, dz0b, z0a, dz0a, z1a, dz1a = z0a, dz0a, z0, dz0, z1, dz1
+    return out
 
 
 @dataclass(frozen=True)
