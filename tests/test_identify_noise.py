@@ -136,3 +136,11 @@ def test_exact_bias_is_reproducible_and_does_not_depend_on_a_seed(stop_fit_argum
     b = noise.regressor_noise_bias(*args, **{**kwargs, "slopes": None})
     for x, y in zip(a, b):
         np.testing.assert_allclose(x, y, rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("n", [4, 5, 7, 1000])
+def test_gradient_transpose_is_the_sparse_product_to_the_last_bit(n):
+    rng = np.random.default_rng(n)
+    for dt in (0.01, 1.0 / 300.0, 0.7):
+        X = rng.standard_normal((n, 3)) * 10.0 ** rng.uniform(-4, 4, (n, 1))
+        np.testing.assert_array_equal(noise.gradient_transpose(X, dt), tvr.gradient_matrix(n, dt).T @ X)

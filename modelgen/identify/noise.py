@@ -86,13 +86,15 @@ def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.n
     if slopes is None:
         slopes = library_slopes(lib, values, smoothers, noise)
     n = rows.size
+    every = bool(rows.all())              # no row left out (no missing sample, no trim): no masking
     R = rows.astype(np.float64)
-    sizes = [c.size for c in coefs]
-    offsets = np.concatenate([[0], np.cumsum(sizes)])
-    K = int(offsets[-1])
-    G = gradient_matrix(n, dt)
     thetas = [lib.evaluate(values, j) for j in range(len(lib.states))]
-    resid = [R * (derivs[state] - thetas[j] @ coefs[j]) for j, state in enumerate(lib.states)]
+    resid = [derivs[state] - thetas[j] @ coefs[j] for j, state in enumerate(lib.states)]
+    if not every:
+        resid = [R * e for e in resid]
+    sizes = [c.size for c in coefs]
+    offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+    K = int(offsets[-1])
     meat = np.zeros((K, K))
     for name, (H, weights) in smoothers.items():
         sigma = noise.get(name, 0.0)
@@ -100,14 +102,15 @@ def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.n
             continue
         B = np.zeros((n, K))
         for j, state in enumerate(lib.states):
-            cols = slice(offsets[j], offsets[j + 1])
+            block = B[:, offsets[j]:offsets[j + 1]]
             if state == name:
-                B[:, cols] += G.T @ (R[:, None] * thetas[j])
+                block += gradient_transpose(thetas[j] if every else R[:, None] * thetas[j], dt)
             dTheta = slopes[name, j]
             if not np.any(dTheta):
                 continue
-            slope = dTheta @ coefs[j]
-            B[:, cols] += R[:, None] * (dTheta * resid[j][:, None] - slope[:, None] * thetas[j])
+            term = dTheta * resid[j][:, None]
+            term -= (dTheta @ coefs[j])[:, None] * thetas[j]
+            block += term if every else R[:, None] * term
         if not np.any(B):
             continue
         P = solve_banded(H, B)
@@ -117,6 +120,22 @@ def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.n
         P = coloured(P, phi) if phi > 0 else P
         meat += sigma * sigma * (P.T @ P)
     return meat
+
+
+def gradient_transpose(X: np.ndarray, dt: float) -> np.ndarray:
+    """``Gᵀ X`` for the derivative operator ``G`` of :func:`.tvr.gradient_matrix` (central
+    inside, second-order one-sided at the ends) and ``X`` (n, k), n >= 4, without a sparse
+    product (the score covariance's largest cost after its banded solves). The same
+    coefficients, products and order of summation as the sparse product (row by row of
+    ``G``), so the same numbers to the last bit."""
+    two = 2.0 * dt
+    inner = 1.0 / two
+    out = np.zeros(X.shape, dtype=np.float64)
+    out[:3] += (np.array([-3.0, 4.0, -1.0]) / two)[:, None] * X[0]      # row 0
+    out[2:] += inner * X[1:-1]                                          # rows 1 .. n-2: +1/2dt on t+1,
+    out[:-2] += (-inner) * X[1:-1]                                      # -1/2dt on t-1
+    out[-3:] += (np.array([1.0, -4.0, 3.0]) / two)[:, None] * X[-1]     # row n-1
+    return out
 
 
 def smoothed_noise_moments(H: np.ndarray, weights: np.ndarray | None, sigma: float, dt: float):
@@ -176,6 +195,7 @@ def _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothe
     each noisy column's ``moments`` (variance (n,), covariance with its derivative (n,))."""
     if slopes is None:
         slopes = library_slopes(lib, values, smoothers, noise)
+    rows = slice(None) if rows.all() else rows         # every row: views, no copies
     moments = {name: (var[rows], cov[rows]) for name, (var, cov) in moments.items()}
     biases = []
     for j, state in enumerate(lib.states):
