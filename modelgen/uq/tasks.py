@@ -76,6 +76,13 @@ def _prepare(model):
     return prepare(law_of(model))
 
 
+@functools.lru_cache(maxsize=16)
+def _grid(dim: int, alphas: tuple) -> fuzzy.Grid:
+    """The band grid of one dimension and set of levels, built once per process (it is only
+    read): building it per record took about 40 % of :func:`band_record` outside the refits."""
+    return fuzzy.Grid(dim, alphas)
+
+
 def band_record(model: str, estimator, alphas) -> AppRecord:
     """The study's record of one fitted law: nominal parameters and the refits at every
     point of the transformation-method grid over its bands (:class:`~.fuzzy.Grid`)."""
@@ -89,7 +96,7 @@ def band_record(model: str, estimator, alphas) -> AppRecord:
         return rec
     names = list(fit.bands)
     rec.bands = {k: tuple(map(float, fit.bands[k])) for k in names}
-    grid = fuzzy.Grid(len(names), alphas)
+    grid = _grid(len(names), tuple(float(a) for a in alphas))
     lo = np.minimum([rec.bands[k][0] for k in names], 0.0)
     hi = np.maximum([rec.bands[k][1] for k in names], 0.0)
     shifts = grid.shifts(lo, hi)
