@@ -5,8 +5,8 @@ Every fit is made three times with the bias computed by
 :func:`modelgen.identify.noise.regressor_noise_bias` (exact, from the band of the smoothers'
 noise covariance) and by the kept reference
 :func:`~modelgen.identify.noise.regressor_noise_bias_sampled` with 4 draws (the previous
-default) and with ``--draws`` draws (default 64; it converges to the exact value as
-``1/sqrt(draws)``). Two procedures:
+default, seed 0 in every fit) and with ``--draws`` draws (default 64, a seed per fit; it
+converges to the exact value as ``1/sqrt(draws)``). Two procedures:
 
 * ``stops``: the Ostermeyer law's own stop brakings of ``benchmarks/bench_stop_calibration.py``
   (seeds x 4 stops of 60 s, speeds 3-8, gamma / 4), where the check rejects alpha, beta, gamma;
@@ -41,12 +41,18 @@ from modelgen.identify.fit import fit_application, prepare  # noqa: E402
 def _variants(draws: int) -> dict:
     exact = noise.regressor_noise_bias
 
-    def sampled(k):
+    def sampled(k, fresh):
+        count = [0]
+
         def bias(*args, slopes=None):
-            return noise.regressor_noise_bias_sampled(*args, draws=k, slopes=slopes)
+            count[0] += 1
+            seed = count[0] if fresh else 0
+            return noise.regressor_noise_bias_sampled(*args, draws=k, slopes=slopes, seed=seed)
         return bias
 
-    return {"exact": exact, "MC 4": sampled(4), f"MC {draws}": sampled(draws)}
+    # the previous default: 4 draws of seed 0 in every fit (so one realisation of its error for
+    # fits of one length); the many-draw estimate with a seed per fit (independent realisations)
+    return {"exact": exact, "MC 4": sampled(4, False), f"MC {draws}": sampled(draws, True)}
 
 
 def _stop_apps(seeds: int):

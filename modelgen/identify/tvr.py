@@ -131,7 +131,7 @@ def noise_band(ab: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
     ``M = -d/db (A + b W)⁻¹`` at b = 0, and the band of ``(A + b W)⁻¹`` is Takahashi's
     recursion on the factorisation ``L D Lᵀ``, which touches only the band; both are
     differentiated in b exactly (forward mode). O(n): compiled (``csrc/mg_band.c``), without
-    a C compiler the same recursion in Python (about 100 times slower). A matrix that is not
+    a C compiler the same recursion in Python (about 70 times slower). A matrix that is not
     positive definite raises ``numpy.linalg.LinAlgError``."""
     a = np.ascontiguousarray(ab, dtype=np.float64)
     n = a.shape[1]
