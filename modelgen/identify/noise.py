@@ -210,5 +210,14 @@ def _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothe
         norms = np.linalg.norm(T, axis=0)
         norms = np.where(norms > 0, norms, 1.0)
         gram = (T / norms).T @ (T / norms)
-        biases.append(np.linalg.pinv(gram, rcond=max(rcond**2, 1e-15), hermitian=True) @ (score / norms) / norms)
+        biases.append(_pseudo_solve(gram, score / norms, max(rcond**2, 1e-15)) / norms)
     return biases
+
+
+def _pseudo_solve(gram: np.ndarray, b: np.ndarray, rcond: float) -> np.ndarray:
+    """``pinv(gram, rcond, hermitian=True) @ b`` for a small symmetric ``gram`` from its
+    eigendecomposition (what ``pinv`` does, without its generic wrapping, which cost more than
+    the decomposition at k = 3: cProfile of a warm study)."""
+    w, V = np.linalg.eigh(gram)
+    large = np.abs(w) > rcond * np.max(np.abs(w))
+    return V @ (np.where(large, 1.0 / np.where(large, w, 1.0), 0.0) * (V.T @ b))
