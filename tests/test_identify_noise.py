@@ -86,10 +86,14 @@ def test_smoothed_noise_moments_match_many_noise_draws_within_their_standard_err
     assert abs(cov[0]) > 0.1 * np.max(np.abs(cov))
 
 
-@pytest.fixture(scope="module")
-def stop_fit_arguments():
+@pytest.fixture(scope="module", params=["complete", "dropouts"])
+def stop_fit_arguments(request):
     """The arguments of one equation-error fit's bias call (Ostermeyer law, a 20-s stop
-    braking of its own data at 100 Hz)."""
+    braking of its own data at 100 Hz; ``dropouts``: 120 samples of the coefficient and 40
+    of the temperature missing, so the smoothers carry zero weights and the regression
+    leaves rows out)."""
+    from dataclasses import replace
+
     from lawdata import law_procedure
 
     from modelgen import load_model
@@ -98,6 +102,12 @@ def stop_fit_arguments():
     model = load_model("hoffmann_ostermeyer")
     apps, _ = law_procedure("hoffmann_ostermeyer", "stop", n_apps=1, seed=2, duration=20.0, speeds=(3.0, 8.0),
                             nominal={"gamma": model.law.defaults["gamma"] / 4.0})
+    app = apps[0]
+    if request.param == "dropouts":
+        mu, temperature = app.mu.copy(), app.temperature.copy()
+        mu[500:620] = np.nan
+        temperature[1300:1340] = np.nan
+        app = replace(app, mu=mu, temperature=temperature)
     captured = {}
     original = equation_error.regressor_noise_bias
 
@@ -107,11 +117,15 @@ def stop_fit_arguments():
 
     equation_error.regressor_noise_bias = spy
     try:
-        fit = fit_application(apps[0], prepare(model.law))
+        fit = fit_application(app, prepare(model.law))
     finally:
         equation_error.regressor_noise_bias = original
     assert fit.diagnostics["n_samples"] == 2000
-    return captured["args"], captured["kwargs"]
+    args = captured["args"]
+    smoothers, rows = args[4], args[3]
+    if request.param == "dropouts":
+        assert not rows.all() and smoothers["mu"][1] is not None and smoothers["T_p"][1] is not None
+    return args, captured["kwargs"]
 
 
 def test_exact_errors_in_variables_bias_is_the_limit_of_the_monte_carlo_reference(stop_fit_arguments):
