@@ -58,6 +58,7 @@ samples need a positive weight (two fix the linear part the regulariser leaves f
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -287,6 +288,13 @@ def _gradient(u: np.ndarray, dt: float) -> np.ndarray:
     return w
 
 
+def _norm(x: np.ndarray) -> float:
+    """``numpy.linalg.norm`` of a vector as numpy computes it (``sqrt(x.dot(x))``, the same
+    number), without its argument handling, which cost ten times the dot product per
+    iteration (cProfile of a warm study: 12 000 calls)."""
+    return math.sqrt(x.dot(x))
+
+
 def _second_difference(u: np.ndarray, dt: float) -> np.ndarray:
     return (u[:-2] - 2.0 * u[1:-1] + u[2:]) / (dt * dt)
 
@@ -361,8 +369,8 @@ def smooth(
         q = 1.0 / np.sqrt(z * z / dt**4 + eps)
         u = solve_banded(_system(q, n, stencil, fw), rhs)
         w_new = _gradient(u, dt)
-        norm = np.linalg.norm(w_new)
-        change = np.linalg.norm(w_new - w) / norm if norm > 0 else 0.0
+        norm = _norm(w_new)
+        change = _norm(w_new - w) / norm if norm > 0 else 0.0
         w = w_new
         if change < tol:
             converged = True
@@ -501,8 +509,8 @@ def smooth_on_stamps(signal, time, alpha: float, *, eps_rel: float = 1e-2, tol: 
         q = alpha * mid / np.sqrt(z * z + eps)
         u = solve_banded(_system_on_stamps(c, q, fid), rhs)
         w_new = _gradient_on_stamps(u, t)
-        norm = np.linalg.norm(w_new)
-        change = np.linalg.norm(w_new - w) / norm if norm > 0 else 0.0
+        norm = _norm(w_new)
+        change = _norm(w_new - w) / norm if norm > 0 else 0.0
         w = w_new
         if change < tol:
             break
