@@ -177,8 +177,10 @@ def test_on_the_laws_own_data_the_verdict_is_adequate(monkeypatch):
 @pytest.mark.slow
 def test_short_stops_whose_smoothing_is_biased_are_rejected_not_fitted_wrongly(monkeypatch):
     """10-s stops: the TV smoothing at its default weight leaves structure in raw - smoothed
-    (lag-1 correlation 0.5-0.9), so every application is rejected with that reason; with the
-    check switched off the same fits come out ok but 10-15 standard errors from the truth."""
+    (lag-1 correlation 0.5-0.9), so every application is rejected with that reason. With the
+    check switched off the same fits come out ok; uncorrected they were 10-15 standard errors
+    from the truth, the correction for the smoothers' own bias (6-11 standard errors in every
+    fit) leaves them within 1.6 (modelgen/identify/smoothing_bias.py)."""
     from modelgen.identify import equation_error
     from modelgen.uq import adequacy as verdicts
 
@@ -193,7 +195,8 @@ def test_short_stops_whose_smoothing_is_biased_are_rejected_not_fitted_wrongly(m
     assert all(f.status == "ok" for f in fits)
     worst = [max(abs(f.params[k] - truth[k][i]) / (abs(f.params[k]) * f.diagnostics[f"rel_se_{k}"]) for k in f.params)
              for i, f in enumerate(fits)]
-    assert min(worst) > 5.0, worst
+    assert max(worst) < 2.5, worst
+    assert all(max(abs(f.diagnostics[f"smoothing_bias_{k}"]) for k in f.params) > 5.0 for f in fits)
 
 
 def _z(fit, truth, i, k):
@@ -206,9 +209,10 @@ def test_coefficient_rate_parameters_biased_by_the_regressors_noise_are_rejected
     its quasi-steady value, far inside its smoothing noise, so the regression of mu' on the
     smoothed mu, r*mu, T_p attenuates alpha, beta, gamma (errors in variables; exact
     derivatives change nothing, exact regressors remove it: benchmarks/bench_stop_calibration.py).
-    Without the check the fits are ok and alpha 15-30 standard errors low; the first-order
-    bias estimate has the error's sign and exceeds one standard error, and with the check on
-    those parameters are rejected with the reason, never reported."""
+    Without the check the fits are ok and alpha 9-24 standard errors low after the first-order
+    correction: the estimate has the error's sign and exceeds one standard error, but is a lower
+    bound (the corrected estimates are still low), and with the check on those parameters are
+    rejected with the reason, never reported."""
     from modelgen.identify import equation_error
 
     monkeypatch.setattr(equation_error, "MAX_EIV_BIAS", float("inf"))
@@ -216,10 +220,10 @@ def test_coefficient_rate_parameters_biased_by_the_regressors_noise_are_rejected
     mu_rate = ("alpha", "beta", "gamma")
     for i, f in enumerate(fits):
         z = {k: _z(f, truth, i, k) for k in mu_rate}
-        assert min(z.values()) < -4.0 and z["alpha"] < -10.0, z
+        assert min(z.values()) < -4.0 and z["alpha"] < -5.0, z
         assert all(f.diagnostics[f"eiv_bias_{k}"] < -1.0 for k in mu_rate), f.diagnostics
-        # a lower bound: the estimated bias is smaller than the error it explains
-        assert all(z[k] < f.diagnostics[f"eiv_bias_{k}"] for k in mu_rate)
+        # a lower bound: the estimate corrected by it is still low
+        assert all(z[k] < 0.0 for k in mu_rate), z
     monkeypatch.undo()
     fits, _, truth = _own_data_records(60.0)
     for f in fits:

@@ -96,9 +96,13 @@ def test_refit_is_the_fit_of_shifted_data(prepared):
     np.testing.assert_allclose(fit.refit(np.zeros((1, 2)))[0], [fit.params[k] for k in NAMES], rtol=1e-8)
     shifts = np.array([[0.01, -3.0], [-0.02, 5.0]])
     got = fit.refit(shifts)
+    se = np.sqrt(np.diag(fit.covariance))
     for k, d in enumerate(shifts):
         direct = fit_application(applications(proc, shift=d)[1], prepared)
-        np.testing.assert_allclose(got[k], [direct.params[n] for n in NAMES], rtol=1e-6)
+        # the regression is refitted exactly; its bias corrections (the smoothers' bias on the
+        # fitted law's signal, errors in variables) are those of the unshifted fit, which the
+        # direct fit re-evaluates: measured 0.012 standard errors at most
+        np.testing.assert_array_less(np.abs(got[k] - [direct.params[n] for n in NAMES]), 0.02 * se)
     corners = fit.corners()
     assert corners.shape == (4, 2) and fit.refit(corners).shape == (4, 6)
     # a higher temperature envelope moves the base temperature up by the same amount

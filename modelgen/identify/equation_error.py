@@ -141,13 +141,7 @@ def _regress(lib, j: int, values: dict, target: np.ndarray, rows: slice, rcond: 
     directions, diagnostics."""
     Theta = lib.evaluate(values, j)[rows]
     y = target[rows]
-    norms = np.linalg.norm(Theta, axis=0)
-    norms = np.where(norms > 0, norms, 1.0)
-    X = Theta / norms
-    U, s, Vt = np.linalg.svd(X, full_matrices=False)
-    good = s > rcond * s[0]
-    inv = np.where(good, 1.0 / np.where(good, s, 1.0), 0.0)
-    xi = (Vt.T @ (inv * (U.T @ y))) / norms
+    xi, s, Vt, good = _solve(Theta, y, rcond)
     flagged = set()
     for i in np.nonzero(~good)[0]:
         flagged |= set(np.nonzero(np.abs(Vt[i]) > 0.1)[0].tolist())
@@ -161,6 +155,17 @@ def _regress(lib, j: int, values: dict, target: np.ndarray, rows: slice, rcond: 
         "correlation_time": tau,
     }
     return xi, (Theta, resid), flagged, diag
+
+
+def _solve(Theta: np.ndarray, y: np.ndarray, rcond: float):
+    """Least squares ``Theta ξ ≈ y`` on column-normalised ``Theta`` (m, k), singular values
+    below ``rcond`` of the largest dropped: ``(ξ (k,), s, Vt, good)``."""
+    norms = np.linalg.norm(Theta, axis=0)
+    norms = np.where(norms > 0, norms, 1.0)
+    U, s, Vt = np.linalg.svd(Theta / norms, full_matrices=False)
+    good = s > rcond * s[0]
+    inv = np.where(good, 1.0 / np.where(good, s, 1.0), 0.0)
+    return (Vt.T @ (inv * (U.T @ y))) / norms, s, Vt, good
 
 
 def coefficient_covariance(regressions: list, samples: np.ndarray, rcond: float, meat=None) -> np.ndarray:
@@ -284,6 +289,18 @@ MIN_NOISE_COLOUR = 0.3
 MAX_EIV_BIAS = 1.0
 
 
+#: a first correction for the smoothers' own bias (:mod:`.smoothing_bias`) larger than this many
+#: standard errors is evaluated a second time, on the corrected law: the first, evaluated on the
+#: biased fit, leaves a few per cent of the bias (3 % on the Ostermeyer law's noise-free 60-s
+#: stops), so below one standard error it leaves less than about 0.05
+SETTLE_SMOOTHING_BIAS = 1.0
+
+#: largest remaining error of the smoothing correction (standard errors, estimated from its
+#: two steps, :meth:`EquationError._settle_smoothing`) the fit accepts: a bias of 0.5 standard
+#: errors leaves a 95 % interval covering 92 %. The stops' second steps leave 0.002-0.05
+MAX_SMOOTHING_RESIDUAL = 0.5
+
+
 def _lag1(x: np.ndarray) -> float:
     x = x[np.isfinite(x)]
     x = x - x.mean() if x.size else x
@@ -326,9 +343,13 @@ class EquationError(Estimator):
         rows[:cut] = False
         rows[n - cut:] = False
         self.diagnostics_["n_missing"] = int(n - np.count_nonzero(observed))
+        # the smoothers' own bias on the signal of a first fit, removed (smoothing_bias)
+        first = [_solve(lib.evaluate(values, j)[rows], derivs[state][rows], opts.rcond)[0]
+                 for j, state in enumerate(lib.states)]
+        fitted_values, fitted_derivs = self._without_smoothing_bias(signals, values, derivs, first)
         coefs, regressions, flagged, unexplained, conditions = [], [], [], [], []
         for j, state in enumerate(lib.states):
-            xi, regression, bad, d = _regress(lib, j, values, derivs[state], rows, opts.rcond)
+            xi, regression, bad, d = _regress(lib, j, fitted_values, fitted_derivs[state], rows, opts.rcond)
             coefs.append(xi)
             regressions.append(regression)
             flagged.append(bad)
@@ -337,18 +358,28 @@ class EquationError(Estimator):
                 unexplained.append(j)
             self.diagnostics_.update({f"{k}_{state}": v for k, v in d.items()})
         self.diagnostics_["condition_number"] = float(max(conditions))
-        raw = lib.to_parameters(coefs)
         smoothers, noise, colour = self._noise(signals, values)
-        slopes = library_slopes(lib, values, smoothers, noise)
-        meat = equation_error_meat(lib, values, coefs, derivs, rows, smoothers, noise, signals.dt, colour, slopes)
+        slopes = library_slopes(lib, fitted_values, smoothers, noise)
+        meat = equation_error_meat(lib, fitted_values, coefs, fitted_derivs, rows, smoothers, noise, signals.dt,
+                                   colour, slopes)
         coefficient_cov = coefficient_covariance(regressions, np.flatnonzero(rows), opts.rcond, meat)
-        self.likelihood_ = _coefficient_likelihood(coefs, coefficient_cov)
-        full_cov, errors = _parameter_covariance(lib, coefs, coefficient_cov)
+        # the regressors' noise's bias (errors in variables), removed to first order
+        eiv = regressor_noise_bias(lib, fitted_values, coefs, rows, smoothers, noise, signals.dt, opts.rcond,
+                                   slopes=slopes)
+        corrected = [c - b for c, b in zip(coefs, eiv)]
+        full_cov, errors = _parameter_covariance(lib, corrected, coefficient_cov)
+        settled = self._settle_smoothing(signals, values, derivs, rows, first, coefs, errors)
+        if settled is not None:
+            fitted_values, fitted_derivs, coefs = settled
+            corrected = [c - b for c, b in zip(coefs, eiv)]
+            full_cov, errors = _parameter_covariance(lib, corrected, coefficient_cov)
+        self.likelihood_ = _coefficient_likelihood(corrected, coefficient_cov)
+        raw = lib.to_parameters(corrected)
+        shifts = self._record_biases(lib.to_parameters(first), lib.to_parameters(coefs), raw, errors,
+                                     fitted_values is not values)
         blocked, reasons = self._identifiability(raw, errors, flagged, unexplained)
-        raw_all = raw.copy()
         raw[blocked] = np.nan
-        blocked, reasons = self._regressor_bias(coefs, raw_all, raw, errors, blocked, reasons,
-                                                (values, rows, smoothers, noise, signals.dt, slopes))
+        blocked, reasons = self._bias_checks(raw, shifts, blocked, reasons)
         inputs = np.array([values[name] for name in law.inputs])
         blocked, reasons = self._relaxation(raw, inputs, blocked, reasons)
         blocked, reasons = self._smoothing_residual(signals, values, observed, raw, blocked, reasons)
@@ -359,7 +390,9 @@ class EquationError(Estimator):
         full_cov[:, blocked] = np.nan
         self.covariance_ = full_cov
         self._simulate_and_band(values, inputs, signals, observed)
-        self._refitter = self._refit_data(values, derivs, rows, tuple(blocked))
+        # refits reproduce the corrected coefficients: the target less the fitted rate of the eiv bias
+        refit_derivs = {s: fitted_derivs[s] - lib.evaluate(fitted_values, j) @ eiv[j] for j, s in enumerate(lib.states)}
+        self._refitter = self._refit_data(fitted_values, refit_derivs, rows, tuple(blocked))
         self.values_, self.inputs_ = values, inputs
         return self
 
@@ -429,32 +462,96 @@ class EquationError(Estimator):
             self.diagnostics_[f"rel_se_{p}"] = float(e)
         return rel
 
-    def _regressor_bias(self, coefs, raw_all, raw, errors, blocked, reasons, data):
-        """Reject the parameters whose bias from the smoothed regressors' noise (errors in
-        variables, :func:`.noise.regressor_noise_bias`) exceeds :data:`MAX_EIV_BIAS`
-        standard errors; each parameter's estimate in standard errors is recorded as
-        ``eiv_bias_<p>``. The rejected values stay in ``biased_start_``: a start for output
-        error (biased, not reported)."""
+    # ------------------------------------------- biases of the estimator, corrected
+    def _without_smoothing_bias(self, signals, values, derivs, first):
+        """The smoothed data less the smoothers' own bias on the signal of the law fitted
+        with the coefficients ``first`` (:func:`.smoothing_bias.corrected_data`); the data
+        as they are when that law cannot be simulated."""
+        from .smoothing_bias import corrected_data
+
+        out = corrected_data(self, signals, values, derivs, first)
+        return (values, derivs) if out is None else out
+
+    def _settle_smoothing(self, signals, values, derivs, rows, first, coefs, errors):
+        """A second correction where the first moved a parameter by more than
+        :data:`SETTLE_SMOOTHING_BIAS` standard errors: the smoothers' bias re-evaluated on the
+        law of the corrected coefficients ``coefs`` (the first was evaluated on the biased
+        ``first``). Returns the data and coefficients so corrected, ``(values, derivs, coefs)``,
+        or None (not needed, or that law cannot be simulated). The remaining error of each
+        parameter is estimated from the two steps as a fixed-point iteration, ``change² /
+        |first step|`` (``change`` when it does not contract), and recorded in standard errors
+        as ``smoothing_residual_<p>``; :meth:`_bias_checks` rejects it above
+        :data:`MAX_SMOOTHING_RESIDUAL`."""
+        from .smoothing_bias import corrected_data
+
         lib = self.law.library
-        values, rows, smoothers, noise, dt, slopes = data
-        biases = regressor_noise_bias(lib, values, coefs, rows, smoothers, noise, dt, self.options.rcond,
-                                      slopes=slopes)
-        corrected = lib.to_parameters([c - b for c, b in zip(coefs, biases)])
         with np.errstate(divide="ignore", invalid="ignore"):
-            shift = (raw_all - corrected) / errors
-        for p, b in zip(lib.parameters, shift):
+            step = (lib.to_parameters(first) - lib.to_parameters(coefs)) / errors
+        self.smoothing_residual_ = np.zeros(step.size)
+        if not np.any(np.abs(step[np.isfinite(step)]) > SETTLE_SMOOTHING_BIAS):
+            return None
+        out = corrected_data(self, signals, values, derivs, coefs)
+        if out is None:
+            return None
+        second = [_solve(lib.evaluate(out[0], j)[rows], out[1][state][rows], self.options.rcond)[0]
+                  for j, state in enumerate(lib.states)]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            change = np.abs(lib.to_parameters(coefs) - lib.to_parameters(second)) / errors
+            residual = np.where(change < np.abs(step), change * change / np.abs(step), change)
+        self.smoothing_residual_ = np.where(np.isfinite(step), residual, 0.0)
+        for p, r in zip(lib.parameters, self.smoothing_residual_):
+            self.diagnostics_[f"smoothing_residual_{p}"] = float(r)
+        return out[0], out[1], second
+
+    def _record_biases(self, raw_first, raw_smoothed, raw, errors, simulated):
+        """Each parameter's two corrected biases in standard errors, recorded as
+        ``smoothing_bias_<p>`` (the smoothers' own bias on the signal; NaN when the first
+        fit could not be simulated) and ``eiv_bias_<p>`` (the regressors' noise):
+        ``(smoothing, eiv)`` arrays."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            smoothing = (raw_first - raw_smoothed) / errors if simulated else np.full(raw.size, np.nan)
+            eiv = (raw_smoothed - raw) / errors
+        for p, a, b in zip(self.law.library.parameters, smoothing, eiv):
+            self.diagnostics_[f"smoothing_bias_{p}"] = float(a)
             self.diagnostics_[f"eiv_bias_{p}"] = float(b)
-        drop = [i for i in range(len(lib.parameters)) if i not in blocked and abs(shift[i]) > MAX_EIV_BIAS]
+        return smoothing, eiv
+
+    def _bias_checks(self, raw, shifts, blocked, reasons):
+        """Reject the parameters whose corrected bias is too large for the correction to be
+        trusted: errors in variables above :data:`MAX_EIV_BIAS` standard errors (there the
+        first-order estimate is a lower bound), and a smoothing correction that does not
+        settle (remaining error above :data:`MAX_SMOOTHING_RESIDUAL`, :meth:`_settle_smoothing`).
+        The rejected (corrected) values stay in ``biased_start_``: a start for output error
+        (not reported)."""
+        lib = self.law.library
+        smoothing, eiv = shifts
+        names = lib.parameters
+        residual = getattr(self, "smoothing_residual_", np.zeros(len(names)))
+        noisy = [i for i in range(len(names)) if i not in blocked and abs(eiv[i]) > MAX_EIV_BIAS]
+        curved = [i for i in range(len(names)) if i not in blocked and i not in noisy
+                  and not residual[i] <= MAX_SMOOTHING_RESIDUAL]
+        notes = []
+        if noisy:
+            notes.append(f"{', '.join(names[i] for i in noisy)} rejected: the noise of the smoothed states and "
+                         "inputs biases the regression (errors in variables) by "
+                         + ", ".join(f"{eiv[i]:+.1f}" for i in noisy)
+                         + " standard errors (first-order estimate, a lower bound: the estimate corrected by it is "
+                           "still biased): the law keeps the state within its noise of the quasi-steady value; "
+                           "use output error")
+        if curved:
+            notes.append(f"{', '.join(names[i] for i in curved)} rejected: the TV smoothing's own bias on the "
+                         "signal (a curved state, a corner of its rate) biases the regression by "
+                         + ", ".join(f"{smoothing[i]:+.1f}" for i in curved)
+                         + " standard errors, and its correction does not settle (remaining error "
+                         + ", ".join(f"{residual[i]:.2g}" for i in curved)
+                         + f" standard errors, above {MAX_SMOOTHING_RESIDUAL:g}): lower --alpha-mu / --alpha-T "
+                           "or use output error")
+        drop = noisy + curved
         if not drop:
             return blocked, reasons
-        note = (f"{', '.join(lib.parameters[i] for i in drop)} rejected: the noise of the smoothed states and "
-                "inputs biases the regression (errors in variables) by "
-                + ", ".join(f"{shift[i]:+.1f}" for i in drop)
-                + " standard errors (first-order estimate, a lower bound): the law keeps the state within "
-                  "its noise of the quasi-steady value; use output error")
-        self.biased_start_ = {lib.parameters[i]: float(raw[i]) for i in drop}
+        self.biased_start_ = {names[i]: float(raw[i]) for i in drop}
         raw[drop] = np.nan
-        return sorted(blocked + drop), reasons + [note]
+        return sorted(blocked + drop), reasons + notes
 
     def _relaxation(self, raw, inputs, blocked, reasons):
         lib, sim = self.law.library, self.law.simulator
