@@ -60,6 +60,10 @@ class Transform:
                 hi.append(b[1])
         self.signs = np.array(signs)
         self.lower, self.upper = np.array(lo), np.array(hi)
+        # the bounds in value space: exp(log(bound)) can miss a bound by a rounding step
+        ends = [sorted(law.bounds[n]) if law.bounds.get(n) is not None else (-np.inf, np.inf) for n in self.names]
+        self.value_lower = np.array([e[0] for e in ends], dtype=np.float64)
+        self.value_upper = np.array([e[1] for e in ends], dtype=np.float64)
 
     def to_theta(self, values: dict) -> np.ndarray:
         out = []
@@ -77,6 +81,7 @@ class Transform:
         with np.errstate(over="ignore"):
             signed = self.signs != 0            # exp of a signed parameter's log only: 0 * exp(large) is NaN
             p[self.index] = np.where(signed, self.signs * np.exp(np.where(signed, theta, 0.0)), theta)
+        p[self.index] = np.clip(p[self.index], self.value_lower, self.value_upper)
         return p
 
     def jacobian_factor(self, theta: np.ndarray) -> np.ndarray:
