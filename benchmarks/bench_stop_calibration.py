@@ -85,7 +85,7 @@ def _uncorrected(patch: bool):
     """Switch both corrections off (``patch``) or back on; returns the originals."""
     originals = (equation_error.EquationError._without_smoothing_bias, equation_error.regressor_noise_bias)
     if patch:
-        equation_error.EquationError._without_smoothing_bias = lambda self, signals, values, derivs, first: (
+        equation_error.EquationError._without_smoothing_bias = lambda self, signals, values, derivs, *a: (
             values, derivs)
         equation_error.regressor_noise_bias = lambda lib, values, coefs, *a, **k: [np.zeros_like(c) for c in coefs]
     return originals

@@ -168,6 +168,16 @@ def _solve(Theta: np.ndarray, y: np.ndarray, rcond: float):
     return (Vt.T @ (inv * (U.T @ y))) / norms, s, Vt, good
 
 
+def _normal_solve(Theta: np.ndarray, y: np.ndarray, rcond: float) -> np.ndarray:
+    """:func:`_solve`'s coefficients by the normal equations of the column-normalised
+    ``Theta`` (eigenvalues below ``rcond²`` dropped): a tenth of the cost, for a fit that
+    only has to be close (the law whose signal the smoothers' bias is evaluated on)."""
+    norms = np.linalg.norm(Theta, axis=0)
+    norms = np.where(norms > 0, norms, 1.0)
+    X = Theta / norms
+    return np.linalg.pinv(X.T @ X, rcond=max(rcond**2, 1e-15), hermitian=True) @ (X.T @ y) / norms
+
+
 def coefficient_covariance(regressions: list, samples: np.ndarray, rcond: float, meat=None) -> np.ndarray:
     """Joint covariance (K, K) of the coefficients of every rate: the sandwich of
     :func:`.covariance.sandwich` over the stacked regressions (block-diagonal library,
@@ -344,9 +354,10 @@ class EquationError(Estimator):
         rows[n - cut:] = False
         self.diagnostics_["n_missing"] = int(n - np.count_nonzero(observed))
         # the smoothers' own bias on the signal of a first fit, removed (smoothing_bias)
-        first = [_solve(lib.evaluate(values, j)[rows], derivs[state][rows], opts.rcond)[0]
+        first = [_normal_solve(lib.evaluate(values, j)[rows], derivs[state][rows], opts.rcond)
                  for j, state in enumerate(lib.states)]
-        fitted_values, fitted_derivs = self._without_smoothing_bias(signals, values, derivs, first)
+        p_first = lib.to_parameters(first)
+        fitted_values, fitted_derivs = self._without_smoothing_bias(signals, values, derivs, first, p_first)
         coefs, regressions, flagged, unexplained, conditions = [], [], [], [], []
         for j, state in enumerate(lib.states):
             xi, regression, bad, d = _regress(lib, j, fitted_values, fitted_derivs[state], rows, opts.rcond)
@@ -368,15 +379,15 @@ class EquationError(Estimator):
                                    slopes=slopes)
         corrected = [c - b for c, b in zip(coefs, eiv)]
         full_cov, errors = _parameter_covariance(lib, corrected, coefficient_cov)
-        settled = self._settle_smoothing(signals, values, derivs, rows, first, coefs, errors)
+        p_smoothed = lib.to_parameters(coefs)
+        settled = self._settle_smoothing(signals, values, derivs, rows, p_first, coefs, p_smoothed, errors)
         if settled is not None:
-            fitted_values, fitted_derivs, coefs = settled
+            fitted_values, fitted_derivs, coefs, p_smoothed = settled
             corrected = [c - b for c, b in zip(coefs, eiv)]
             full_cov, errors = _parameter_covariance(lib, corrected, coefficient_cov)
         self.likelihood_ = _coefficient_likelihood(corrected, coefficient_cov)
         raw = lib.to_parameters(corrected)
-        shifts = self._record_biases(lib.to_parameters(first), lib.to_parameters(coefs), raw, errors,
-                                     fitted_values is not values)
+        shifts = self._record_biases(p_first, p_smoothed, raw, errors, fitted_values is not values)
         blocked, reasons = self._identifiability(raw, errors, flagged, unexplained)
         raw[blocked] = np.nan
         blocked, reasons = self._bias_checks(raw, shifts, blocked, reasons)
@@ -463,22 +474,24 @@ class EquationError(Estimator):
         return rel
 
     # ------------------------------------------- biases of the estimator, corrected
-    def _without_smoothing_bias(self, signals, values, derivs, first):
+    def _without_smoothing_bias(self, signals, values, derivs, first, params):
         """The smoothed data less the smoothers' own bias on the signal of the law fitted
-        with the coefficients ``first`` (:func:`.smoothing_bias.corrected_data`); the data
-        as they are when that law cannot be simulated."""
+        with the coefficients ``first`` (parameters ``params``,
+        :func:`.smoothing_bias.corrected_data`); the data as they are when that law cannot
+        be simulated."""
         from .smoothing_bias import corrected_data
 
-        out = corrected_data(self, signals, values, derivs, first)
+        out = corrected_data(self, signals, values, derivs, first, params)
         return (values, derivs) if out is None else out
 
-    def _settle_smoothing(self, signals, values, derivs, rows, first, coefs, errors):
+    def _settle_smoothing(self, signals, values, derivs, rows, p_first, coefs, p_coefs, errors):
         """A second correction where the first moved a parameter by more than
         :data:`SETTLE_SMOOTHING_BIAS` standard errors: the smoothers' bias re-evaluated on the
-        law of the corrected coefficients ``coefs`` (the first was evaluated on the biased
-        ``first``). Returns the data and coefficients so corrected, ``(values, derivs, coefs)``,
-        or None (not needed, or that law cannot be simulated). The remaining error of each
-        parameter is estimated from the two steps as a fixed-point iteration, ``change² /
+        law of the corrected coefficients ``coefs`` (parameters ``p_coefs``; the first was
+        evaluated on the biased fit, parameters ``p_first``). Returns the data, coefficients and
+        parameters so corrected, ``(values, derivs, coefs, params)``, or None (not needed, or
+        that law cannot be simulated). The remaining error of each parameter is estimated from
+        the two steps as a fixed-point iteration, ``change² /
         |first step|`` (``change`` when it does not contract), and recorded in standard errors
         as ``smoothing_residual_<p>``; :meth:`_bias_checks` rejects it above
         :data:`MAX_SMOOTHING_RESIDUAL`."""
@@ -486,22 +499,23 @@ class EquationError(Estimator):
 
         lib = self.law.library
         with np.errstate(divide="ignore", invalid="ignore"):
-            step = (lib.to_parameters(first) - lib.to_parameters(coefs)) / errors
+            step = (p_first - p_coefs) / errors
         self.smoothing_residual_ = np.zeros(step.size)
         if not np.any(np.abs(step[np.isfinite(step)]) > SETTLE_SMOOTHING_BIAS):
             return None
-        out = corrected_data(self, signals, values, derivs, coefs)
+        out = corrected_data(self, signals, values, derivs, coefs, p_coefs)
         if out is None:
             return None
         second = [_solve(lib.evaluate(out[0], j)[rows], out[1][state][rows], self.options.rcond)[0]
                   for j, state in enumerate(lib.states)]
+        p_second = lib.to_parameters(second)
         with np.errstate(divide="ignore", invalid="ignore"):
-            change = np.abs(lib.to_parameters(coefs) - lib.to_parameters(second)) / errors
+            change = np.abs(p_coefs - p_second) / errors
             residual = np.where(change < np.abs(step), change * change / np.abs(step), change)
         self.smoothing_residual_ = np.where(np.isfinite(step), residual, 0.0)
         for p, r in zip(lib.parameters, self.smoothing_residual_):
             self.diagnostics_[f"smoothing_residual_{p}"] = float(r)
-        return out[0], out[1], second
+        return out[0], out[1], second, p_second
 
     def _record_biases(self, raw_first, raw_smoothed, raw, errors, simulated):
         """Each parameter's two corrected biases in standard errors, recorded as

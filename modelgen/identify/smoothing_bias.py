@@ -68,16 +68,17 @@ def signal_bias(system: np.ndarray, x: np.ndarray, dt: float, weights=None) -> t
     return s - x, _tvr._gradient(s, dt)
 
 
-def corrected_data(est, signals, values: dict, derivs: dict, coefs: list) -> tuple[dict, dict] | None:
+def corrected_data(est, signals, values: dict, derivs: dict, coefs: list, params=None) -> tuple[dict, dict] | None:
     """The smoothed states, inputs and state derivatives minus the smoothers' own bias on the
     signal of the law fitted with coefficients ``coefs`` (module doc), as ``(values,
     derivs)`` dicts like the arguments; None when that law cannot be simulated over the
     application (a non-finite coefficient or a diverging law: nothing to correct with).
 
-    ``est``: the :class:`~.equation_error.EquationError` (law, options, columns)."""
+    ``est``: the :class:`~.equation_error.EquationError` (law, options, columns);
+    ``params``: the law parameters of ``coefs`` (library order) when already at hand."""
     law, opts = est.law, est.options
     lib, sim = law.library, law.simulator
-    params = dict(zip(lib.parameters, lib.to_parameters(coefs).tolist()))
+    params = dict(zip(lib.parameters, (lib.to_parameters(coefs) if params is None else params).tolist()))
     p = np.array([params.get(k, np.nan) for k in sim.params])
     if not np.all(np.isfinite(p)):
         return None
