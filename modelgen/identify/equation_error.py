@@ -9,6 +9,16 @@ law is simulated from the measured initial state; ``bias = smoothed measurement 
 simulation`` gives the bands. This is the fast path and the initial guess of the output
 error fit.
 
+Two biases of the estimator are removed (each recorded per parameter in standard errors):
+the smoothers' own bias on the signal (``smoothing_bias_<p>``, :mod:`.smoothing_bias`: a
+first fit's law is simulated and re-smoothed by each smoother frozen at the data; the
+regression is repeated on the data less that bias, a second time where the first step
+exceeds :data:`SETTLE_SMOOTHING_BIAS`), and the regressors' noise (errors in variables,
+``eiv_bias_<p>``, :func:`.noise.regressor_noise_bias`: subtracted from the coefficients to
+first order). A parameter whose errors-in-variables bias exceeds :data:`MAX_EIV_BIAS`
+(where the first-order estimate is a lower bound), or whose smoothing correction does not
+settle (:data:`MAX_SMOOTHING_RESIDUAL`), is rejected with the reason.
+
 Identifiability: each rate's library is column-normalised and its condition number
 reported. A parameter is NaN and the status ``non-identifiable``, with the reason, when
 its formula uses a coefficient in an exactly degenerate direction (e.g. a constant input
@@ -291,11 +301,11 @@ MIN_NOISE_COLOUR = 0.3
 
 
 #: largest bias of a parameter from the smoothed regressors' noise (errors in variables,
-#: :func:`.noise.regressor_noise_bias`, in standard errors) the equation-error fit accepts: a
-#: bias of one standard error leaves a 95 % interval covering 83 %. The default procedure's
-#: fits reach at most 0.57 (median 0.002-0.05); the Ostermeyer law's own 30-60 s stop
-#: brakings at speeds 3-8 (a coefficient 20-50 ppm from its quasi-steady value) 2-4 in alpha,
-#: beta, gamma, whose estimates are 4-17 standard errors low
+#: :func:`.noise.regressor_noise_bias`, in standard errors) the equation-error fit corrects and
+#: accepts: the first-order estimate is accurate while small (delta on the Ostermeyer law's own
+#: 60-s stops: -0.76 estimated, -0.85 % = -0.8 standard errors measured with exact derivatives)
+#: and a lower bound where large (alpha, beta, gamma there: 3-10, and the corrected estimates
+#: are still 5-24 standard errors low). The default procedure's fits reach at most 0.54
 MAX_EIV_BIAS = 1.0
 
 
