@@ -66,7 +66,8 @@ def verdict(sd, cover) -> str:
 def print_cell(c, seconds: float) -> None:
     err, sd_t, cov_t, sd_g, cov_g = (c.median_error(), c.sd_z(), c.coverage(), c.sd_z("truth"),
                                      c.coverage("truth"))
-    print(f"| {c.law} | {c.strategy} | {c.generator} | {c.n}/{c.n_fits} of {c.n_procedures} | "
+    print(f"| {c.law} | {c.strategy} | {c.generator} | {c.n}/{c.n_fits} of {c.n_procedures} "
+          f"({c.n_finite()} targets) | "
           + " ".join(f"{n} {100 * e:.2f} %" for n, e in zip(c.names, err)) + " | "
           + " ".join(f"{n} {s:.2f}/{100 * v:.0f}" for n, s, v in zip(c.names, sd_t, cov_t)) + " | "
           + " ".join(f"{n} {s:.2f}/{100 * v:.0f}" for n, s, v in zip(c.names, sd_g, cov_g))
@@ -82,7 +83,7 @@ def main():
     args = ap.parse_args()
     only = [c for c in args.only.split(",") if c] or [*CELLS, "shared"]
     seeds = range(args.first_seed, args.first_seed + args.seeds)
-    print("| law | strategy | generator | ok/fitted of procedures | median abs rel. error (truth) | "
+    print("| law | strategy | generator | ok/fitted of procedures (targets) | median abs rel. error (truth) | "
           "robust SD(z) / coverage % (target) | robust SD(z) / coverage % (truth) | bars | time |")
     print("|---|---|---|---|---|---|---|---|---|")
     for cell in only:

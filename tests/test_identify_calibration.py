@@ -188,3 +188,34 @@ def test_output_error_on_noise_free_velocity_steps_finds_the_truth():
         est = np.array([f.params[name] for f in fits])
         rel = np.abs(est - truth[name]) / np.abs(truth[name])
         assert np.all(rel < tol), (name, rel)
+
+
+@pytest.mark.parametrize("strategy", ["equation-error", "output-error"])
+def test_noise_free_twin_gives_the_truth_as_target_without_model_error(strategy):
+    """Without model error and drift the target (the same fit on the noise-free twin) is the
+    generator's truth, for every ok application. The twin's equation-error fit was rejected
+    by the smoothing check (without noise ``raw - smoothed`` is the smoothing's own bias,
+    structured by construction) and the output-error twin started from it fell into other
+    minima (alpha 0.04 for 1.2e-4): 6 of 8 targets missing and coverage 17-19 % in the table
+    where the intervals covered the truth in 90-96 %."""
+    params = {"alpha": (1.0e-4, 0.15), "beta": (3000.0, 0.06), "gamma": (10.7, 0.04), "delta": (0.08, 0.10),
+              "epsilon": (0.04, 0.08), "T0": (110.0, 0.04)}
+    g = Generator("law", str(models_dir() / "ostermeyer.toml"), "ak_master", params,
+                  {"mu_drift": 0.0, "temperature_drift": 0.0}, False, applications=3)
+    cell = calibrate(load_model("hoffmann_ostermeyer").law, strategy, g, range(1))
+    assert cell.n == 3
+    assert np.all(np.isfinite(cell.target))
+    # the twin's noise (1e-3) and the smoothing's bias: measured at most 0.48 standard errors
+    assert np.all(np.abs(cell.target - cell.truth) < 1.0 * cell.se)
+    assert cell.n_finite() == cell.n
+
+
+def test_a_missing_target_is_not_counted_as_a_miss():
+    """Coverage over the finite z only; the count of finite ones is reported beside it."""
+    from modelgen.identify.calibration import Cell
+
+    est = np.array([[1.0], [2.0], [3.0], [4.0]])
+    target = np.array([[1.5], [np.nan], [3.0], [np.nan]])
+    c = Cell("l", "s", "g", ("p",), est, np.ones_like(est), est, target, 4, 1)
+    assert c.coverage()[0] == 1.0
+    assert c.n_finite() == 2

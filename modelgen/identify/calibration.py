@@ -148,16 +148,25 @@ class Cell:
         return np.array([robust_sd(col) for col in self.z(against).T])
 
     def coverage(self, against: str = "target") -> np.ndarray:
-        return np.nanmean(np.abs(self.z(against)) <= 1.959964, axis=0)
+        """Share of 95 % intervals covering, over the applications whose z is finite (a
+        missing target is no miss: :meth:`n_finite` says how many there are)."""
+        z = self.z(against)
+        finite = np.isfinite(z)
+        with np.errstate(invalid="ignore"):
+            return np.sum((np.abs(z) <= 1.959964) & finite, axis=0) / np.sum(finite, axis=0)
+
+    def n_finite(self, against: str = "target") -> int:
+        """Applications whose z is finite for every parameter."""
+        return int(np.count_nonzero(np.all(np.isfinite(self.z(against)), axis=1)))
 
     @property
     def n(self) -> int:
         return int(self.estimate.shape[0])
 
 
-def _fit(app, law, strategy: str, signals=None, weights=None):
+def _fit(app, law, strategy: str, signals=None):
     """The estimator of ``strategy`` (output error started from equation error where that is
-    possible, as :func:`.fit.estimate` does); ``weights`` for output error."""
+    possible, as :func:`.fit.estimate` does)."""
     signals = signals or Signals(app)
     if strategy == "equation-error":
         return EquationError(law).fit(app, signals)
@@ -166,7 +175,34 @@ def _fit(app, law, strategy: str, signals=None, weights=None):
     start = None
     if law.library is not None and set(law.measured_states) == set(law.states):
         start = output_error_start(EquationError(law).fit(app, signals))
-    return OutputError(law, start=start, weights=weights).fit(app, signals)
+    return OutputError(law, start=start).fit(app, signals)
+
+
+class _TwinEquationError(EquationError):
+    """Equation error on a noise-free twin: the same regression, without the smoothing
+    check. That check rejects a fit whose ``raw - smoothed`` residual is structured; on a
+    twin without sensor noise it is nothing but the smoothing's own bias, structured by
+    construction, so every twin would be rejected and the target lost. The twin's estimate
+    (that bias included) is the pseudo-true value the noisy estimate scatters around."""
+
+    def _smoothing_residual(self, signals, values, observed, raw, blocked, reasons):
+        return blocked, reasons
+
+
+def _twin_fit(still, law, strategy: str, noisy):
+    """The same strategy on the noise-free twin ``still`` of the application ``noisy`` was
+    fitted on: equation error without the smoothing check (:class:`_TwinEquationError`);
+    output error with the noisy fit's output weights, started from its estimate (the
+    pseudo-true minimum next to it: an equation-error start on the twin is rejected, and the
+    law's defaults can lead to another local minimum, as far from the truth as 3 orders of
+    magnitude in the Ostermeyer alpha); algebraic least squares as it is."""
+    signals = Signals(still)
+    if strategy == "equation-error":
+        return _TwinEquationError(law).fit(still, signals)
+    if strategy == "algebraic":
+        return AlgebraicLeastSquares(law).fit(still, signals)
+    start = {k: v for k, v in noisy.params_.items() if np.isfinite(v)}
+    return OutputError(law, start=start, weights=getattr(noisy, "w_", None)).fit(still, signals)
 
 
 def _se(est, names) -> np.ndarray:
@@ -195,8 +231,7 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
                 continue
             target = [np.nan] * len(names)
             if still is not None:
-                weights = getattr(est, "w_", None) if strategy == "output-error" else None
-                ref = _fit(still, law, strategy, weights=weights)
+                ref = _twin_fit(still, law, strategy, est)
                 target = [ref.params_[n] if ref.status_ == "ok" else np.nan for n in names]
             rows["estimate"].append([est.params_[n] for n in names])
             rows["se"].append(_se(est, names))
