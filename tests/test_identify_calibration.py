@@ -219,3 +219,61 @@ def test_a_missing_target_is_not_counted_as_a_miss():
     c = Cell("l", "s", "g", ("p",), est, np.ones_like(est), est, target, 4, 1)
     assert c.coverage()[0] == 1.0
     assert c.n_finite() == 2
+
+
+def _loud_ostermeyer(seed):
+    """The calibration table's Ostermeyer ``noise`` generator (temperature noise 1.5 K)."""
+    from modelgen.identify.calibration import applications
+
+    params = {"alpha": (1.0e-4, 0.15), "beta": (3000.0, 0.06), "gamma": (10.7, 0.04), "delta": (0.08, 0.10),
+              "epsilon": (0.04, 0.08), "T0": (110.0, 0.04)}
+    noise = {"mu_drift": 0.0, "temperature_drift": 0.0, "mu": 0.0075, "temperature": 1.5, "velocity": 0.006}
+    g = Generator("noise", str(models_dir() / "ostermeyer.toml"), "ak_master", params, noise, False, applications=8)
+    proc = g.generate(seed)
+    return proc, applications(proc)
+
+
+def test_output_error_starts_from_the_regression_values_equation_error_did_not_report():
+    """An equation-error fit that does not report epsilon (not determined) left output error to
+    start it at the law file's default, 10, where the data say 0.04: T0 stepped to 0 and
+    epsilon came out 11x its truth, z = +1072 (non-identifiable, but epsilon finite and kept).
+    Started from the regression's own values it is ok and within 3 standard errors."""
+    from modelgen.identify.base import prepare
+    from modelgen.identify.equation_error import EquationError
+    from modelgen.identify.fit import output_error_start
+    from modelgen.identify.least_squares import OutputError
+
+    law = prepare(load_model("hoffmann_ostermeyer").law)
+    proc, apps = _loud_ostermeyer(1000)
+    for i in (2, 3):
+        ee = EquationError(law).fit(apps[i])
+        assert ee.status_ != "ok" and not np.isfinite(ee.params_["epsilon"])
+        start = output_error_start(ee)
+        assert 0.0 < start["epsilon"] < 1.0      # the regression's value (0.002-0.06), not the default 10
+        oe = OutputError(law, start=start).fit(apps[i])
+        assert oe.status_ == "ok", oe.reason_
+        cov = np.asarray(oe.covariance_)
+        for j, n in enumerate(law.params):
+            z = (oe.params_[n] - float(np.asarray(proc.params[n])[i])) / np.sqrt(cov[j, j])
+            assert abs(z) < 4.0, (i, n, z)
+
+
+def test_a_parameter_stepped_onto_its_bound_enters_the_others_standard_errors():
+    """Output error started at epsilon's default steps T0 to exp(-4e5) = 0: its column
+    dr/dlog(T0) vanishes and the pseudo-inverse gave epsilon the standard error conditional
+    on T0 = 0, 0.08 % of a value 11x the truth. With T0's column in its own units the coupling
+    enters: epsilon's standard error is above 1 % (measured 3.7 %, 46x; still no cover for a
+    boundary solution, which the start above avoids) and the fit says which parameter went
+    onto its bound."""
+    from modelgen.identify.base import prepare
+    from modelgen.identify.equation_error import EquationError
+    from modelgen.identify.least_squares import OutputError
+
+    law = prepare(load_model("hoffmann_ostermeyer").law)
+    _, apps = _loud_ostermeyer(1000)
+    ee = EquationError(law).fit(apps[3])
+    start = {k: v for k, v in ee.params_.items() if np.isfinite(v)}   # epsilon left out
+    start["epsilon"] = law.defaults["epsilon"]                          # at its default: no scan
+    oe = OutputError(law, start=start).fit(apps[3])
+    assert oe.diagnostics_.get("stepped_out") == "T0"
+    assert oe.diagnostics_["rel_se_epsilon"] > 0.01

@@ -28,6 +28,7 @@ estimator into the caller's record (the study refits the band grid there).
 
 from __future__ import annotations
 
+import dataclasses
 import traceback
 from pathlib import Path
 
@@ -96,10 +97,25 @@ def _auto_strategy(law: PreparedLaw, unmeasured: list[str]) -> str:
 
 
 def output_error_start(base: EquationError) -> dict:
-    """Output error's start from an equation-error fit: its finite parameters and those it
-    rejected only as biased by the regressors' noise (``biased_start_``)."""
+    """Output error's start from an equation-error fit: its finite parameters, those it
+    rejected only as biased by the regressors' noise (``biased_start_``) and, for the
+    parameters it did not report (not determined, not separable, smoothing), its regression's
+    own values where they are finite and of the declared sign. A start is no result: a value
+    the data determine badly is still nearer than the law file's default, which can lie
+    orders of magnitude away and lead output error into another minimum (Ostermeyer,
+    temperature noise 1.5 K: epsilon started at its default 10 where the data say 0.04, T0
+    stepped to 0, epsilon 11x its truth; from the regression's values the fit is ok)."""
     start = {k: v for k, v in base.params_.items() if np.isfinite(v)}
-    return {**start, **getattr(base, "biased_start_", {})}
+    start = {**start, **getattr(base, "biased_start_", {})}
+    refit = getattr(base, "_refitter", None)
+    missing = [k for k in base.law.params if k not in start and k not in base.law.fixed]
+    if missing and refit is not None and getattr(refit, "blocked", None):
+        values = dataclasses.replace(refit, blocked=())(np.zeros((1, len(refit.state_of_band))))[0]
+        signs = getattr(base.law, "signs", {}) or {}
+        for k, v in zip(refit.library.parameters, values):
+            if k in missing and np.isfinite(v) and (not signs.get(k) or v * signs[k] > 0):
+                start[k] = float(v)
+    return start
 
 
 def _refined(app, law, options, signals, base: EquationError) -> Estimator:

@@ -35,6 +35,16 @@ from .casadi_law import compiled
 __all__ = ["AlgebraicLeastSquares", "OutputError", "Transform", "constant_estimate"]
 
 
+#: a signed parameter whose magnitude a fit stepped below this has gone onto its bound (0): its
+#: column dr/dθ = p dr/dp has vanished (exactly, in floating point, far out), the pseudo-inverse
+#: drops it alone, and the other parameters' covariance is then the one conditional on p = 0 —
+#: measured on Ostermeyer output error (temperature noise 1.5 K) with T0 stepped to exp(-4e5):
+#: epsilon 11x its truth at a relative standard error of 0.08 %. The covariance is then
+#: computed with that column in the parameter's own units (dr/dp, finite), so the coupling
+#: enters the others' standard errors (there: 3.7 %, still no cover for a boundary solution).
+STEPPED_OUT = 1e-100
+
+
 class Transform:
     """Free parameters <-> θ: logarithms for parameters with a declared sign, else the value."""
 
@@ -60,6 +70,9 @@ class Transform:
                 hi.append(b[1])
         self.signs = np.array(signs)
         self.lower, self.upper = np.array(lo), np.array(hi)
+        #: columns whose Jacobian is taken in the parameter's own units (dp, not dθ): the
+        #: covariance of a fit that stepped a signed parameter onto its bound (:data:`STEPPED_OUT`)
+        self.linear = np.zeros(len(self.names), dtype=bool)
 
     def to_theta(self, values: dict) -> np.ndarray:
         out = []
@@ -80,9 +93,14 @@ class Transform:
         return p
 
     def jacobian_factor(self, theta: np.ndarray) -> np.ndarray:
-        """dp/dθ (k,) for the free parameters."""
+        """dp/dθ (k,) for the free parameters (1 for the :attr:`linear` columns)."""
         with np.errstate(over="ignore"):
-            return np.where(self.signs != 0, self.signs * np.exp(theta), 1.0)
+            return np.where((self.signs != 0) & ~self.linear, self.signs * np.exp(theta), 1.0)
+
+    def stepped_out(self, theta: np.ndarray) -> np.ndarray:
+        """(k,) bool: signed parameters whose |p| = exp(θ) is below :data:`STEPPED_OUT`."""
+        with np.errstate(over="ignore"):
+            return (self.signs != 0) & (np.exp(np.minimum(theta, 0.0)) < STEPPED_OUT)
 
 
 class _LeastSquares(Estimator):
@@ -112,14 +130,16 @@ class _LeastSquares(Estimator):
         if not np.isfinite(solution.cost):
             self.status_, self.reason_ = "failed", f"least squares: {solution.message}"
             return False
-        cov_theta, condition, degenerate = gauss_newton.covariance(
-            solution.J, solution.r, opts.rcond, time_index=self._time_index(solution.r),
-            noise=self._noise_layout(solution.r))
         k = len(free)
+        J = self._covariance_jacobian(solution)
+        cov_theta, condition, degenerate = gauss_newton.covariance(
+            J, solution.r, opts.rcond, time_index=self._time_index(solution.r),
+            noise=self._noise_layout(solution.r))
         cov_theta = cov_theta[:k, :k]
         degenerate = {i for i in degenerate if i < k}
         p = self.transform_.full(solution.theta[:k])
         factor = self.transform_.jacobian_factor(solution.theta[:k])
+        self.transform_.linear[:] = False
         with np.errstate(over="ignore", invalid="ignore"):   # a parameter stepped far out: its error is inf
             cov = cov_theta * factor[:, None] * factor[None, :]
             errors = np.sqrt(np.abs(np.diag(cov)))
@@ -148,6 +168,20 @@ class _LeastSquares(Estimator):
         self.status_ = "non-identifiable" if blocked else "ok"
         self.reason_ = "; ".join(parts)
         return True
+
+    def _covariance_jacobian(self, solution) -> np.ndarray:
+        """The Jacobian the covariance is computed from: the solver's (dr/dθ), except for
+        parameters stepped onto their bound (:meth:`Transform.stepped_out`), whose columns are
+        re-evaluated in their own units (``transform_.linear`` stays set for the mapping of
+        the covariance to the parameters; the caller resets it)."""
+        k = len(self.transform_.names)
+        stepped = self.transform_.stepped_out(solution.theta[:k])
+        if not stepped.any():
+            return solution.J
+        self.transform_.linear[:] = stepped
+        _, J = self._residual(solution.theta)
+        self.diagnostics_["stepped_out"] = ", ".join(n for n, s in zip(self.transform_.names, stepped) if s)
+        return np.asarray(J, dtype=np.float64)
 
     def _time_index(self, r):
         """The sample of each residual row (None: one row per sample)."""
