@@ -31,7 +31,7 @@ import time
 import numpy as np
 
 from modelgen import load_model
-from modelgen.identify.calibration import Generator, calibrate, calibrate_shared, with_shared
+from modelgen.identify.calibration import Generator, calibrate, calibrate_shared, robust_sd, with_shared
 from modelgen.paths import models_dir
 
 NO_DRIFT = {"mu_drift": 0.0, "temperature_drift": 0.0}
@@ -74,6 +74,21 @@ def print_cell(c, seconds: float) -> None:
           + f" | {verdict(sd_t, cov_t)} / {verdict(sd_g, cov_g)} | {seconds:.0f} s |", flush=True)
 
 
+def print_flagged(cells) -> None:
+    """The parameters that applications not ok still report (partial pooling keeps them)."""
+    print("\nParameters still reported by applications that are not `ok` (z against the truth, pooled "
+          "over parameters):\n")
+    print("| law | strategy | generator | applications not ok | values | robust SD(z) | coverage % | max abs z |")
+    print("|---|---|---|---|---|---|---|---|")
+    for c in cells:
+        z = c.flagged_z
+        if c.n_fits == c.n or not z.size:
+            print(f"| {c.law} | {c.strategy} | {c.generator} | {c.n_fits - c.n} | 0 | - | - | - |")
+            continue
+        print(f"| {c.law} | {c.strategy} | {c.generator} | {c.n_fits - c.n} | {z.size} | {robust_sd(z):.2f} | "
+              f"{100 * np.mean(np.abs(z) <= 1.959964):.0f} | {np.max(np.abs(z)):.1f} |")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20, help="procedures per cell (>= 20 for the table)")
@@ -86,6 +101,7 @@ def main():
     print("| law | strategy | generator | ok/fitted of procedures (targets) | median abs rel. error (truth) | "
           "robust SD(z) / coverage % (target) | robust SD(z) / coverage % (truth) | bars | time |")
     print("|---|---|---|---|---|---|---|---|---|")
+    cells = []
     for cell in only:
         if cell == "shared":
             continue
@@ -95,6 +111,7 @@ def main():
             t0 = time.perf_counter()
             c = calibrate(law, strategy, generator(cell, name), seeds)
             print_cell(c, time.perf_counter() - t0)
+            cells.append(c)
     if "shared" in only:
         # D_c one material constant: no scatter; the joint fit per procedure gives one z
         params = {**RATESTATE, "D_c": (0.5, 0.0)}
@@ -105,6 +122,7 @@ def main():
             t0 = time.perf_counter()
             c = calibrate_shared(law, g, seeds)
             print_cell(c, time.perf_counter() - t0)
+    print_flagged(cells)
 
 
 if __name__ == "__main__":

@@ -133,6 +133,9 @@ class Cell:
     target: np.ndarray
     n_fits: int
     n_procedures: int
+    #: z against the truth of the parameters that applications *not* ok still report (finite
+    #: value and standard error; partial pooling keeps them): (n_values,), pooled over parameters
+    flagged_z: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def z(self, against: str = "target") -> np.ndarray:
         ref = self.target if against == "target" else self.truth
@@ -219,6 +222,7 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
     law = prepare(law)
     names = tuple(p for p in law.params if p not in law.fixed and p not in law.shared)
     rows = {"estimate": [], "se": [], "truth": [], "target": []}
+    flagged = []
     n_fits = 0
     seeds = list(seeds)
     for seed in seeds:
@@ -228,6 +232,7 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
             n_fits += 1
             est = _fit(app, law, strategy)
             if est.status_ != "ok":
+                flagged.extend(_reported_z(est, names, [float(np.asarray(noisy.params[n])[i]) for n in names]))
                 continue
             target = [np.nan] * len(names)
             if still is not None:
@@ -241,7 +246,16 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
             progress(seed)
     arrays = {k: np.array(v, dtype=np.float64).reshape(-1, len(names)) for k, v in rows.items()}
     return Cell(law.name, strategy, generator.name, names, arrays["estimate"], arrays["se"], arrays["truth"],
-                arrays["target"], n_fits, len(seeds))
+                arrays["target"], n_fits, len(seeds), np.array(flagged, dtype=np.float64))
+
+
+def _reported_z(est, names, truth) -> list:
+    """z against the truth of the parameters a fit that is not ok still reports."""
+    se = _se(est, names)
+    value = np.array([est.params_.get(n, np.nan) for n in names], dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = (value - np.asarray(truth)) / se
+    return z[np.isfinite(z)].tolist()
 
 
 def calibrate_shared(law, generator: Generator, seeds, progress=None) -> Cell:
