@@ -263,8 +263,8 @@ def test_a_parameter_stepped_onto_its_bound_enters_the_others_standard_errors():
     dr/dlog(T0) vanishes and the pseudo-inverse gave epsilon the standard error conditional
     on T0 = 0, 0.08 % of a value 11x the truth. With T0's column in its own units the coupling
     enters: epsilon's standard error is above 1 % (measured 3.7 %, 46x; still no cover for a
-    boundary solution, which the start above avoids) and the fit says which parameter went
-    onto its bound."""
+    boundary solution, which the start above avoids), the fit says which parameter went
+    onto its bound, and reports none of its parameters (epsilon was kept, z +1072)."""
     from modelgen.identify.base import prepare
     from modelgen.identify.equation_error import EquationError
     from modelgen.identify.least_squares import OutputError
@@ -277,3 +277,6 @@ def test_a_parameter_stepped_onto_its_bound_enters_the_others_standard_errors():
     oe = OutputError(law, start=start).fit(apps[3])
     assert oe.diagnostics_.get("stepped_out") == "T0"
     assert oe.diagnostics_["rel_se_epsilon"] > 0.01
+    # a boundary solution: no parameter is reported (the linearisation does not hold there)
+    assert oe.status_ == "non-identifiable" and "bound of T0" in oe.reason_
+    assert all(np.isnan(oe.params_[n]) for n in law.params)

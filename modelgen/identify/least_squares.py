@@ -41,7 +41,8 @@ __all__ = ["AlgebraicLeastSquares", "OutputError", "Transform", "constant_estima
 #: measured on Ostermeyer output error (temperature noise 1.5 K) with T0 stepped to exp(-4e5):
 #: epsilon 11x its truth at a relative standard error of 0.08 %. The covariance is then
 #: computed with that column in the parameter's own units (dr/dp, finite), so the coupling
-#: enters the others' standard errors (there: 3.7 %, still no cover for a boundary solution).
+#: enters the others' standard errors (there: 3.7 %, still no cover for a boundary solution),
+#: and every parameter of the fit is reported as not determined, with the reason.
 STEPPED_OUT = 1e-100
 
 
@@ -160,6 +161,14 @@ class _LeastSquares(Estimator):
                          f"{opts.max_rel_se:g} x value)")
         if parts:
             parts[-1] += "; the inputs or states do not vary enough within the application"
+        stepped = self.diagnostics_.get("stepped_out")
+        if stepped:
+            # a boundary solution: the other parameters are conditional on the bound and their
+            # linearised standard errors do not hold (Ostermeyer, temperature noise 1.5 K: beta
+            # to 0, gamma 39 of its standard errors off)
+            blocked = list(range(len(free)))
+            parts.append(f"the fit ran onto the bound of {stepped} (stepped to 0): a boundary solution, the "
+                         "other parameters conditional on it and their standard errors not valid")
         for i in blocked:
             values[free[i]] = float("nan")
         self.params_ = values
