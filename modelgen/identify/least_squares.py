@@ -150,25 +150,7 @@ class _LeastSquares(Estimator):
             rel = errors / np.abs([values[n] for n in free])
         for n, e in zip(free, rel):
             self.diagnostics_[f"rel_se_{n}"] = float(e)
-        blocked = sorted(set(degenerate) | {i for i, e in enumerate(rel) if not e <= opts.max_rel_se})
-        parts = []
-        if degenerate:
-            parts.append(f"{', '.join(free[i] for i in sorted(degenerate))} not separable: the outputs do not "
-                         f"change independently with them (rank-deficient Jacobian, condition {condition:.3g})")
-        vague = [i for i in blocked if i not in degenerate]
-        if vague:
-            parts.append(f"{', '.join(free[i] for i in vague)} not determined by the data (standard error > "
-                         f"{opts.max_rel_se:g} x value)")
-        if parts:
-            parts[-1] += "; the inputs or states do not vary enough within the application"
-        stepped = self.diagnostics_.get("stepped_out")
-        if stepped:
-            # a boundary solution: the other parameters are conditional on the bound and their
-            # linearised standard errors do not hold (Ostermeyer, temperature noise 1.5 K: beta
-            # to 0, gamma 39 of its standard errors off)
-            blocked = list(range(len(free)))
-            parts.append(f"the fit ran onto the bound of {stepped} (stepped to 0): a boundary solution, the "
-                         "other parameters conditional on it and their standard errors not valid")
+        blocked, parts = self._unidentified(free, degenerate, rel, condition)
         for i in blocked:
             values[free[i]] = float("nan")
         self.params_ = values
@@ -177,6 +159,31 @@ class _LeastSquares(Estimator):
         self.status_ = "non-identifiable" if blocked else "ok"
         self.reason_ = "; ".join(parts)
         return True
+
+    def _unidentified(self, free, degenerate, rel, condition) -> tuple[list, list]:
+        """The free parameters' indices the fit does not determine, and one sentence per kind:
+        not separable (degenerate), not determined (relative standard error above
+        ``max_rel_se``), every one at a boundary solution (a parameter stepped onto its bound:
+        the others are conditional on it and their linearised standard errors do not hold;
+        Ostermeyer, temperature noise 1.5 K: beta to 0, gamma 39 standard errors off)."""
+        max_rel_se = self.options.max_rel_se
+        blocked = sorted(set(degenerate) | {i for i, e in enumerate(rel) if not e <= max_rel_se})
+        parts = []
+        if degenerate:
+            parts.append(f"{', '.join(free[i] for i in sorted(degenerate))} not separable: the outputs do not "
+                         f"change independently with them (rank-deficient Jacobian, condition {condition:.3g})")
+        vague = [i for i in blocked if i not in degenerate]
+        if vague:
+            parts.append(f"{', '.join(free[i] for i in vague)} not determined by the data (standard error > "
+                         f"{max_rel_se:g} x value)")
+        if parts:
+            parts[-1] += "; the inputs or states do not vary enough within the application"
+        stepped = self.diagnostics_.get("stepped_out")
+        if stepped:
+            blocked = list(range(len(free)))
+            parts.append(f"the fit ran onto the bound of {stepped} (stepped to 0): a boundary solution, the "
+                         "other parameters conditional on it and their standard errors not valid")
+        return blocked, parts
 
     def _covariance_jacobian(self, solution) -> np.ndarray:
         """The Jacobian the covariance is computed from: the solver's (dr/dθ), except for
