@@ -13,7 +13,9 @@ Two truths are compared:
 * ``target``: the parameters the same law and strategy give on the application's
   *noise-free twin* — the same procedure generated with every white sensor noise scaled
   by :data:`TWIN_NOISE` (parameters, states, model-error process and sensor drifts
-  identical), fitted with the noisy fit's output weights. This is the pseudo-true value
+  identical), fitted with the noisy fit's output weights (output error started from the
+  noisy estimate, equation error without the smoothing check, :func:`_twin_fit`). This is
+  the pseudo-true value
   the estimate scatters around when the generator contains what the law does not (the
   model-error process, a drifting sensor offset): a standard error describes the random
   measurement error of one application; an offset that is constant within it cannot be
