@@ -31,7 +31,7 @@ import time
 import numpy as np
 
 from modelgen import load_model
-from modelgen.identify.calibration import Generator, calibrate, calibrate_shared, with_shared
+from modelgen.identify.calibration import Generator, calibrate, calibrate_shared, robust_sd, with_shared
 from modelgen.paths import models_dir
 
 NO_DRIFT = {"mu_drift": 0.0, "temperature_drift": 0.0}
@@ -66,11 +66,27 @@ def verdict(sd, cover) -> str:
 def print_cell(c, seconds: float) -> None:
     err, sd_t, cov_t, sd_g, cov_g = (c.median_error(), c.sd_z(), c.coverage(), c.sd_z("truth"),
                                      c.coverage("truth"))
-    print(f"| {c.law} | {c.strategy} | {c.generator} | {c.n}/{c.n_fits} of {c.n_procedures} | "
+    print(f"| {c.law} | {c.strategy} | {c.generator} | {c.n}/{c.n_fits} of {c.n_procedures} "
+          f"({c.n_finite()} targets) | "
           + " ".join(f"{n} {100 * e:.2f} %" for n, e in zip(c.names, err)) + " | "
           + " ".join(f"{n} {s:.2f}/{100 * v:.0f}" for n, s, v in zip(c.names, sd_t, cov_t)) + " | "
           + " ".join(f"{n} {s:.2f}/{100 * v:.0f}" for n, s, v in zip(c.names, sd_g, cov_g))
           + f" | {verdict(sd_t, cov_t)} / {verdict(sd_g, cov_g)} | {seconds:.0f} s |", flush=True)
+
+
+def print_flagged(cells) -> None:
+    """The parameters that applications not ok still report (partial pooling keeps them)."""
+    print("\nParameters still reported by applications that are not `ok` (z against the truth, pooled "
+          "over parameters):\n")
+    print("| law | strategy | generator | applications not ok | values | robust SD(z) | coverage % | max abs z |")
+    print("|---|---|---|---|---|---|---|---|")
+    for c in cells:
+        z = c.flagged_z
+        if c.n_fits == c.n or not z.size:
+            print(f"| {c.law} | {c.strategy} | {c.generator} | {c.n_fits - c.n} | 0 | - | - | - |")
+            continue
+        print(f"| {c.law} | {c.strategy} | {c.generator} | {c.n_fits - c.n} | {z.size} | {robust_sd(z):.2f} | "
+              f"{100 * np.mean(np.abs(z) <= 1.959964):.0f} | {np.max(np.abs(z)):.1f} |")
 
 
 def main():
@@ -82,9 +98,10 @@ def main():
     args = ap.parse_args()
     only = [c for c in args.only.split(",") if c] or [*CELLS, "shared"]
     seeds = range(args.first_seed, args.first_seed + args.seeds)
-    print("| law | strategy | generator | ok/fitted of procedures | median abs rel. error (truth) | "
+    print("| law | strategy | generator | ok/fitted of procedures (targets) | median abs rel. error (truth) | "
           "robust SD(z) / coverage % (target) | robust SD(z) / coverage % (truth) | bars | time |")
     print("|---|---|---|---|---|---|---|---|---|")
+    cells = []
     for cell in only:
         if cell == "shared":
             continue
@@ -94,6 +111,7 @@ def main():
             t0 = time.perf_counter()
             c = calibrate(law, strategy, generator(cell, name), seeds)
             print_cell(c, time.perf_counter() - t0)
+            cells.append(c)
     if "shared" in only:
         # D_c one material constant: no scatter; the joint fit per procedure gives one z
         params = {**RATESTATE, "D_c": (0.5, 0.0)}
@@ -104,6 +122,7 @@ def main():
             t0 = time.perf_counter()
             c = calibrate_shared(law, g, seeds)
             print_cell(c, time.perf_counter() - t0)
+    print_flagged(cells)
 
 
 if __name__ == "__main__":

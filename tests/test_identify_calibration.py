@@ -188,3 +188,95 @@ def test_output_error_on_noise_free_velocity_steps_finds_the_truth():
         est = np.array([f.params[name] for f in fits])
         rel = np.abs(est - truth[name]) / np.abs(truth[name])
         assert np.all(rel < tol), (name, rel)
+
+
+@pytest.mark.parametrize("strategy", ["equation-error", "output-error"])
+def test_noise_free_twin_gives_the_truth_as_target_without_model_error(strategy):
+    """Without model error and drift the target (the same fit on the noise-free twin) is the
+    generator's truth, for every ok application. The twin's equation-error fit was rejected
+    by the smoothing check (without noise ``raw - smoothed`` is the smoothing's own bias,
+    structured by construction) and the output-error twin started from it fell into other
+    minima (alpha 0.04 for 1.2e-4): 6 of 8 targets missing and coverage 17-19 % in the table
+    where the intervals covered the truth in 90-96 %."""
+    params = {"alpha": (1.0e-4, 0.15), "beta": (3000.0, 0.06), "gamma": (10.7, 0.04), "delta": (0.08, 0.10),
+              "epsilon": (0.04, 0.08), "T0": (110.0, 0.04)}
+    g = Generator("law", str(models_dir() / "ostermeyer.toml"), "ak_master", params,
+                  {"mu_drift": 0.0, "temperature_drift": 0.0}, False, applications=3)
+    cell = calibrate(load_model("hoffmann_ostermeyer").law, strategy, g, range(1))
+    assert cell.n == 3
+    assert np.all(np.isfinite(cell.target))
+    # the twin's noise (1e-3) and the smoothing's bias: measured at most 0.48 standard errors
+    assert np.all(np.abs(cell.target - cell.truth) < 1.0 * cell.se)
+    assert cell.n_finite() == cell.n
+
+
+def test_a_missing_target_is_not_counted_as_a_miss():
+    """Coverage over the finite z only; the count of finite ones is reported beside it."""
+    from modelgen.identify.calibration import Cell
+
+    est = np.array([[1.0], [2.0], [3.0], [4.0]])
+    target = np.array([[1.5], [np.nan], [3.0], [np.nan]])
+    c = Cell("l", "s", "g", ("p",), est, np.ones_like(est), est, target, 4, 1)
+    assert c.coverage()[0] == 1.0
+    assert c.n_finite() == 2
+
+
+def _loud_ostermeyer(seed):
+    """The calibration table's Ostermeyer ``noise`` generator (temperature noise 1.5 K)."""
+    from modelgen.identify.calibration import applications
+
+    params = {"alpha": (1.0e-4, 0.15), "beta": (3000.0, 0.06), "gamma": (10.7, 0.04), "delta": (0.08, 0.10),
+              "epsilon": (0.04, 0.08), "T0": (110.0, 0.04)}
+    noise = {"mu_drift": 0.0, "temperature_drift": 0.0, "mu": 0.0075, "temperature": 1.5, "velocity": 0.006}
+    g = Generator("noise", str(models_dir() / "ostermeyer.toml"), "ak_master", params, noise, False, applications=8)
+    proc = g.generate(seed)
+    return proc, applications(proc)
+
+
+def test_output_error_starts_from_the_regression_values_equation_error_did_not_report():
+    """An equation-error fit that does not report epsilon (not determined) left output error to
+    start it at the law file's default, 10, where the data say 0.04: T0 stepped to 0 and
+    epsilon came out 11x its truth, z = +1072 (non-identifiable, but epsilon finite and kept).
+    Started from the regression's own values it is ok and within 3 standard errors."""
+    from modelgen.identify.base import prepare
+    from modelgen.identify.equation_error import EquationError
+    from modelgen.identify.fit import output_error_start
+    from modelgen.identify.least_squares import OutputError
+
+    law = prepare(load_model("hoffmann_ostermeyer").law)
+    proc, apps = _loud_ostermeyer(1000)
+    for i in (2, 3):
+        ee = EquationError(law).fit(apps[i])
+        assert ee.status_ != "ok" and not np.isfinite(ee.params_["epsilon"])
+        start = output_error_start(ee)
+        assert 0.0 < start["epsilon"] < 1.0      # the regression's value (0.002-0.06), not the default 10
+        oe = OutputError(law, start=start).fit(apps[i])
+        assert oe.status_ == "ok", oe.reason_
+        cov = np.asarray(oe.covariance_)
+        for j, n in enumerate(law.params):
+            z = (oe.params_[n] - float(np.asarray(proc.params[n])[i])) / np.sqrt(cov[j, j])
+            assert abs(z) < 4.0, (i, n, z)
+
+
+def test_a_parameter_stepped_onto_its_bound_enters_the_others_standard_errors():
+    """Output error started at epsilon's default steps T0 to exp(-4e5) = 0: its column
+    dr/dlog(T0) vanishes and the pseudo-inverse gave epsilon the standard error conditional
+    on T0 = 0, 0.08 % of a value 11x the truth. With T0's column in its own units the coupling
+    enters: epsilon's standard error is above 1 % (measured 3.7 %, 46x; still no cover for a
+    boundary solution, which the start above avoids), the fit says which parameter went
+    onto its bound, and reports none of its parameters (epsilon was kept, z +1072)."""
+    from modelgen.identify.base import prepare
+    from modelgen.identify.equation_error import EquationError
+    from modelgen.identify.least_squares import OutputError
+
+    law = prepare(load_model("hoffmann_ostermeyer").law)
+    _, apps = _loud_ostermeyer(1000)
+    ee = EquationError(law).fit(apps[3])
+    start = {k: v for k, v in ee.params_.items() if np.isfinite(v)}   # epsilon left out
+    start["epsilon"] = law.defaults["epsilon"]                          # at its default: no scan
+    oe = OutputError(law, start=start).fit(apps[3])
+    assert oe.diagnostics_.get("stepped_out") == "T0"
+    assert oe.diagnostics_["rel_se_epsilon"] > 0.01
+    # a boundary solution: no parameter is reported (the linearisation does not hold there)
+    assert oe.status_ == "non-identifiable" and "bound of T0" in oe.reason_
+    assert all(np.isnan(oe.params_[n]) for n in law.params)
