@@ -1,37 +1,50 @@
-"""Discovery with negative controls: what the Ostermeyer model's discovery reports on
-procedures whose truth is the Ostermeyer law, a Stribeck law and a rate-and-state law.
+"""Discovery with negative controls: on procedures generated with four truths, does
+``discover_procedure`` (what ``modelgen fit --discover`` runs) report the truth's structure,
+with thresholds chosen on development seeds and the table reported on held-out seeds?
 
-Per truth and seed a procedure of ``--applications`` applications is generated
-(``modelgen.data.synthesize``, realistic artefacts, default sensor noise):
+Truths (per seed a procedure of ``--applications`` applications, ``modelgen.data.synthesize``,
+realistic rig artefacts, default sensor noise, the model-error process on):
 
-* ``ostermeyer``: the built-in procedure (Ostermeyer truth, AK-Master-type schedule,
-  model-error process on);
-* ``stribeck``: ``--law stribeck.toml --scatter 0.1`` on the AK-Master-type schedule (the
-  stop brakings vary the speed the law depends on);
-* ``ratestate``: ``--law ratestate.toml --scatter 0.1`` on the velocity-step schedule.
+* ``ostermeyer``: the built-in procedure (Ostermeyer law, AK-Master-type schedule); right
+  answer: the coefficient's rate ``mu' ~ mu + T_p + mu*r`` (the law's terms);
+* ``stribeck``: ``models/stribeck.toml --scatter 0.1`` on the ``stops`` schedule (stop
+  brakings from 1-8 m/s to a tenth of it, which traverse the speeds of the fall); right
+  answer: ``mu ~ 1 + exp(-(v_r/v_s))`` (the shipped law's form, exponent 1);
+* ``ratestate``: ``models/ratestate.toml --scatter 0.1`` on the ``velocity_steps`` schedule
+  (theta carried over between applications and healed in the pauses); right answer:
+  ``mu ~ 1 + log(v_r) + log(theta)`` with the ageing law;
+* ``control``: ``benchmarks/laws/control_hump.toml --scatter 0.1`` on ``stops`` (a
+  friction peak at one speed: no candidate of either library has its structure); right
+  answer: "outside the library".
 
-Discovery runs with the model ``hoffmann_ostermeyer`` (its library: every monomial of
-degree <= 3 in mu, T_p and r = F_n v_r for both rates) and its shipped settings (pooled
-over the applications whose inputs vary, consistency >= 3, tolerance 10 %: chosen on the
-built-in procedure's seeds 0 and 7, i.e. on seeds other than the reported ones).
+Discovery is blind: every procedure is discovered with the model ``hoffmann_ostermeyer``
+(inputs F_n, v_r; measured states mu, T_p), its shipped rate-library settings (consistency
+3, tolerance 10 %, chosen earlier on the built-in procedure's seeds 0 and 7) and the
+coefficient library (``modelgen.identify.coefficient_library``) when no rate of the
+coefficient is consistent across the pool.
 
-Outcome per procedure for the coefficient rate mu' (the temperature rate of every
-generator is the disc's own thermal model): ``law`` — the pooled structure is the
-Ostermeyer one; ``none`` — no structure of the library is consistent across the pool (the
-tool says the data lie outside its library); ``other`` — a different structure. The
-right answer is ``law`` for the Ostermeyer truth and ``none`` for the two others (neither
-law is a polynomial rate of a measured state). Per application: the share of applications
-whose *own* selection is the Ostermeyer mu' structure.
+Thresholds of the coefficient library (sign agreement, largest unexplained share, largest
+quartile ratio of the scanned parameter; the size rule's tolerance stays the rate
+library's 10 %) are chosen on the development seeds (``--dev-seeds``) from a grid: the setting
+whose worst truth has the most right answers, then the most in all, then the nearest to
+the shipped defaults. The table is then reported on the held-out seeds (``--seeds``) with
+those thresholds, and with the shipped defaults. Per truth: the pooled outcome (one per
+procedure) and the per-application rate (the share of the pooled applications whose own
+selection, alone, is the truth's structure; for the control, that says "outside").
 
-Usage (from the repository root)::
+The per-procedure scans are kept (``--store DIR``) so that thresholds are re-chosen without
+re-running discovery. Usage (from the repository root)::
 
-    python benchmarks/bench_discovery_controls.py [--seeds 100-109] [--applications 120]
-        [--truths ostermeyer,stribeck,ratestate]
+    nice python benchmarks/bench_discovery_controls.py [--dev-seeds 0-9] [--seeds 100-109]
+        [--applications 40] [--truths ostermeyer,stribeck,ratestate,control] [--jobs 2] [--store DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
+import os
+import pickle
 import sys
 import tempfile
 import time
@@ -40,8 +53,15 @@ from pathlib import Path
 import numpy as np
 
 MODEL = "hoffmann_ostermeyer"
-TRUTHS = {"ostermeyer": {}, "stribeck": {"law": "stribeck.toml", "schedule": "ak_master"},
-          "ratestate": {"law": "ratestate.toml", "schedule": "velocity_steps"}}
+#: the size rule's tolerance, shared with the rate library (not tuned here)
+TOLERANCE = 0.1
+HERE = Path(__file__).resolve().parent
+TRUTHS = {"ostermeyer": {},
+          "stribeck": {"law": ("models", "stribeck.toml"), "schedule": "stops"},
+          "ratestate": {"law": ("models", "ratestate.toml"), "schedule": "velocity_steps"},
+          "control": {"law": ("benchmarks", "control_hump.toml"), "schedule": "stops"}}
+GRID = {"sign_agreement": (0.7, 0.8, 0.9, 0.95), "max_unexplained": (0.02, 0.05, 0.1, 0.2),
+        "max_spread": (1.5, 2.0, 3.0, 1e9)}
 
 
 def _seeds(text: str) -> list[int]:
@@ -52,61 +72,180 @@ def _seeds(text: str) -> list[int]:
     return out
 
 
-def one(truth: str, seed: int, n_apps: int, folder: Path) -> dict:
+def _law_path(spec) -> str:
     import modelgen
+
+    where, name = spec["law"]
+    return str(Path(modelgen.__file__).parent / "models" / name) if where == "models" else str(HERE / "laws" / name)
+
+
+def right_answer(truth: str) -> tuple[str, list | None]:
+    """(kind, terms) of the truth's structure as discovery reports it."""
+    from modelgen import load_model
+    from modelgen.identify import coefficient_library as cl
+    from modelgen.identify.discovery import prepare_discovery
+    from modelgen.symbolic import spec as _spec
+
+    if truth == "ostermeyer":
+        return "rate", sorted(prepare_discovery(load_model(MODEL).law).expected["mu"])
+    if truth == "control":
+        return "outside", None
+    from modelgen.symbolic.derive import friction_law
+
+    law, _ = friction_law(_spec.read_law(_law_path(TRUTHS[truth])))
+    return "coefficient", cl.expected_terms(law, "v_r")
+
+
+def one(task) -> dict:
+    """Generate one procedure, discover it; the record keeps what re-selection needs."""
+    truth, seed, n_apps, store = task
+    target = Path(store) / f"{truth}_{seed}_{n_apps}.pkl"
+    if target.exists():
+        with open(target, "rb") as fh:
+            return pickle.load(fh)
     from modelgen import load_model
     from modelgen.data import open_procedure, synthesize
     from modelgen.identify.discovery import discover_procedure
 
     spec = TRUTHS[truth]
-    path = folder / f"{truth}_{seed}.parquet"
-    kwargs = {}
-    if spec:
-        kwargs = {"law": str(Path(modelgen.__file__).parent / "models" / spec["law"]), "scatter": 0.1,
-                  "schedule": spec["schedule"]}
-    synthesize(path, n_applications=n_apps, seed=seed, artefacts="realistic", **kwargs)
-    t0 = time.perf_counter()
-    found = discover_procedure(open_procedure(path), load_model(MODEL).law)
-    seconds = time.perf_counter() - t0
-    state = "mu"
-    expected = set(found.expected[state])
-    terms = found.found(state)
-    outcome = "none" if terms is None else ("law" if set(terms) == expected else "other")
-    apps = [d for d in found.applications if d.status == "ok"]
-    own = [set(d.own_terms.get(state, ())) == expected for d in apps]
-    s = found.structure.get(state)
-    return {"truth": truth, "seed": seed, "outcome": outcome, "terms": " + ".join(terms or ["(none)"]),
-            "frequency": float(s.frequency) if s is not None else float("nan"),
-            "pool": int(s.n_applications) if s is not None else 0, "own": float(np.mean(own)) if own else 0.0,
-            "n": len(found.applications), "seconds": seconds}
+    kwargs = {"law": _law_path(spec), "scatter": 0.1, "schedule": spec["schedule"]} if spec else {}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"{truth}_{seed}.parquet"
+        synthesize(path, n_applications=n_apps, seed=seed, artefacts="realistic", **kwargs)
+        t0 = time.perf_counter()
+        found = discover_procedure(open_procedure(path), load_model(MODEL).law)
+        seconds = time.perf_counter() - t0
+    rate = found.rate_law()
+    expected = set(found.expected["mu"])
+    pooled = [d for d in found.applications if d.in_pool]
+    record = {"truth": truth, "seed": seed, "n": len(found.applications), "seconds": seconds,
+              "rate": sorted(rate) if rate is not None else None, "rate_any": found.found("mu"),
+              "rate_pool": found.structure["mu"].n_applications if "mu" in found.structure else 0,
+              "rate_own": [set(d.own_terms.get("mu", ())) == expected for d in pooled],
+              "scans": getattr(found, "coefficient_scans", None), "shipped": found.discovered()}
+    with open(target, "wb") as fh:
+        pickle.dump(record, fh)
+    return record
+
+
+def outcome(record: dict, thresholds: dict, n_bootstrap: int = 0) -> tuple[tuple, list, float]:
+    """((kind, terms), per-application own results, bootstrap frequency) under ``thresholds``."""
+    from modelgen.identify import coefficient_library as cl
+
+    if record["rate"] is not None:
+        return ("rate", record["rate"]), [("rate", ["mu", "T_p", "mu*r"] if ok else None)
+                                          for ok in record["rate_own"]], float("nan")
+    scans = [s for s in (record["scans"] or []) if s.variation >= 0.2]
+    if len(scans) < 5:
+        return ("outside", None), [], float("nan")
+    st = cl.select(scans, thresholds["sign_agreement"], TOLERANCE, thresholds["max_unexplained"], n_bootstrap,
+                   max_spread=thresholds["max_spread"])
+    own = []
+    for s in scans:
+        terms, _ = cl.own_selection(s, TOLERANCE, thresholds["max_unexplained"])
+        own.append(("coefficient", terms) if terms is not None else ("outside", None))
+    return (("coefficient", list(st.terms)) if st.found else ("outside", None)), own, st.frequency
+
+
+def _same(a: tuple, b: tuple) -> bool:
+    return a[0] == b[0] and (a[1] is None and b[1] is None or a[1] is not None and b[1] is not None
+                             and set(a[1]) == set(b[1]))
+
+
+def score(records, thresholds, answers) -> dict:
+    """Per truth: (right pooled outcomes, procedures, right own selections, pooled applications)."""
+    out = {}
+    for r in records:
+        got, own, _ = outcome(r, thresholds)
+        right = answers[r["truth"]]
+        if right[0] == "rate":
+            own_right = sum(o[1] is not None for o in own)
+        else:
+            own_right = sum(_same(o, right) for o in own)
+        a = out.setdefault(r["truth"], [0, 0, 0, 0])
+        a[0] += _same(got, right)
+        a[1] += 1
+        a[2] += own_right
+        a[3] += len(own)
+    return out
+
+
+def choose(records, answers, shipped: dict) -> dict:
+    best, key = None, None
+    for values in itertools.product(*GRID.values()):
+        th = dict(zip(GRID, values))
+        s = score(records, th, answers)
+        rates = [a[0] / a[1] for a in s.values()]
+        distance = sum(abs(np.log(th[k] / shipped[k])) for k in GRID)
+        k = (min(rates), sum(rates), -distance)
+        if key is None or k > key:
+            best, key = th, k
+    return best
+
+
+def table(records, thresholds, answers, title) -> None:
+    print(f"\n{title}: sign agreement >= {thresholds['sign_agreement']:g}, unexplained <= "
+          f"{thresholds['max_unexplained']:g}, scanned-parameter quartile ratio <= {thresholds['max_spread']:g} "
+          f"(tolerance {TOLERANCE:g})")
+    print("| truth | seed | reported structure | right | bootstrap frequency | own selection right | s |")
+    print("|---|---|---|---|---|---|---|")
+    for r in records:
+        got, own, freq = outcome(r, thresholds, n_bootstrap=50)
+        right = answers[r["truth"]]
+        own_right = sum((o[1] is not None) if right[0] == "rate" else _same(o, right) for o in own)
+        text = f"{got[0]}: {' + '.join(got[1])}" if got[1] else got[0]
+        print(f"| {r['truth']} | {r['seed']} | {text} | {'yes' if _same(got, right) else 'NO'} | {freq:.2f} | "
+              f"{own_right} of {len(own)} | {r['seconds']:.0f} |")
+    s = score(records, thresholds, answers)
+    print("\n| truth | right structure, pooled (seeds) | per application (own selection) |")
+    print("|---|---|---|")
+    total = [0, 0, 0, 0]
+    for truth, a in s.items():
+        print(f"| {truth} | {a[0]} of {a[1]} ({100 * a[0] / a[1]:.0f} %) | {a[2]} of {a[3]} "
+              f"({100 * a[2] / max(a[3], 1):.1f} %) |")
+        total = [x + y for x, y in zip(total, a)]
+    print(f"| all | {total[0]} of {total[1]} ({100 * total[0] / total[1]:.0f} %) | {total[2]} of {total[3]} "
+          f"({100 * total[2] / max(total[3], 1):.1f} %) |")
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dev-seeds", default="0-9")
     parser.add_argument("--seeds", default="100-109")
-    parser.add_argument("--applications", type=int, default=120)
+    parser.add_argument("--applications", type=int, default=40)
     parser.add_argument("--truths", default=",".join(TRUTHS))
+    parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument("--store", default=None, help="folder for the per-procedure records (default: temporary)")
     args = parser.parse_args()
+    from modelgen.identify.discovery import DiscoveryOptions
+
     truths = [t.strip() for t in args.truths.split(",") if t.strip()]
-    right = {"ostermeyer": "law", "stribeck": "none", "ratestate": "none"}
-    print("| truth | seed | mu' structure reported | outcome | bootstrap frequency | pooled | "
-          "applications whose own selection is the Ostermeyer mu' | s |")
-    print("|---|---|---|---|---|---|---|---|")
-    rows = []
-    with tempfile.TemporaryDirectory() as tmp:
-        for truth in truths:
-            for seed in _seeds(args.seeds):
-                r = one(truth, seed, args.applications, Path(tmp))
-                rows.append(r)
-                print(f"| {truth} | {seed} | {r['terms']} | {r['outcome']} | {r['frequency']:.2f} | {r['pool']} | "
-                      f"{100 * r['own']:.0f} % of {r['n']} | {r['seconds']:.0f} |", flush=True)
-    for truth in truths:
-        mine = [r for r in rows if r["truth"] == truth]
-        ok = sum(r["outcome"] == right[truth] for r in mine)
-        own = np.mean([r["own"] for r in mine])
-        print(f"{truth}: right answer ({right[truth]}) in {ok} of {len(mine)} seeds "
-              f"({100 * ok / len(mine):.0f} %); per application the own selection is the Ostermeyer mu' in "
-              f"{100 * own:.1f} % on average")
+    answers = {t: right_answer(t) for t in truths}
+    shipped = {k: getattr(DiscoveryOptions(), k) for k in GRID}
+    store = args.store or tempfile.mkdtemp(prefix="bench_discovery_controls_")
+    os.makedirs(store, exist_ok=True)
+    dev = [(t, s, args.applications, store) for t in truths for s in _seeds(args.dev_seeds)]
+    test = [(t, s, args.applications, store) for t in truths for s in _seeds(args.seeds)]
+    print(f"records in {store}; load average {os.getloadavg()[0]:.1f}", flush=True)
+    tasks = sorted(dev + test, key=lambda t: (t in test, t[1], truths.index(t[0])))   # dev first, seeds interleaved
+    if args.jobs > 1:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(args.jobs) as pool:
+            done = dict(zip(tasks, pool.map(one, tasks, chunksize=1)))
+    else:
+        done = {t: one(t) for t in tasks}
+    dev_records, test_records = [done[t] for t in dev], [done[t] for t in test]
+    for t in truths:
+        print(f"right answer for {t}: {answers[t][0]}" + (f" {' + '.join(answers[t][1])}" if answers[t][1] else ""))
+    chosen = choose(dev_records, answers, shipped) if dev_records else shipped
+    print(f"\nthresholds chosen on the development seeds {args.dev_seeds}: {chosen} (shipped: {shipped})")
+    if dev_records:
+        table(dev_records, chosen, answers, f"development seeds {args.dev_seeds}")
+    table(test_records, chosen, answers, f"HELD-OUT seeds {args.seeds}, thresholds from the development seeds")
+    if chosen != shipped:
+        table(test_records, shipped, answers, f"held-out seeds {args.seeds}, shipped thresholds")
+    print(f"\nload average at the end {os.getloadavg()[0]:.1f}")
     return 0
 
 

@@ -116,10 +116,11 @@ def test_fit_discover_writes_terms_per_application(stops, tmp_path):
 
 
 @pytest.mark.slow
-def test_negative_control_a_stribeck_truth_is_outside_the_library(tmp_path):
+def test_a_stribeck_truth_is_outside_the_rate_library_and_found_as_a_law_of_the_speed(tmp_path):
     """Stop brakings whose coefficient is a Stribeck curve of the speed: no polynomial rate
     of (mu, T_p, r) has coefficients that agree across them, and discovery says so instead
-    of returning the Ostermeyer (or any) structure for mu'."""
+    of returning the Ostermeyer (or any) structure for mu'; the coefficient library then
+    finds the Stribeck form (tests/test_discovery_coefficient.py for the other truths)."""
     from pathlib import Path
 
     import modelgen
@@ -133,3 +134,6 @@ def test_negative_control_a_stribeck_truth_is_outside_the_library(tmp_path):
     assert found.found("mu") is None and found.matches_law is None
     assert "outside the library" in found.notes["mu"]
     assert not any(d.matches_law for d in found.applications)
+    assert found.discovered() == ("coefficient", ["1", "exp(-(v_r/v_s))"])
+    assert found.law_matches is False                         # not the model's (Ostermeyer) law
+    assert abs(found.coefficient.parameter[1] / 0.5 - 1) < 0.25

@@ -66,7 +66,11 @@ def command(data, profile, model, out, columns, jobs, refine, strategy, discover
     jointly over the applications whose inputs vary (each application keeps its own
     coefficients); OUT/discovery.csv lists per application the terms, coefficients, z
     values and the application's own selection, OUT/discovery_terms.csv the bootstrap
-    inclusion and consistency per term.
+    inclusion and consistency per term. When no rate of the coefficient is a law of it
+    (or the law has no measured state), the coefficient itself is tried as a law of the
+    speed (Stribeck falls, rate-and-state ageing, with the nonlinear parameter scanned);
+    OUT/discovery_coefficient.csv lists every candidate structure and the verdict, which
+    may be that the data lie outside the library.
     """
     from ..data import parse_column_mapping
     from ..model import load_model
@@ -150,6 +154,10 @@ def _fit(source, column_map, reading, model_obj, jobs, options, discover, discov
 
         _write_csv(folder / "discovery.csv", discovery_rows(found), ["application", "status"])
         _write_csv(folder / "discovery_terms.csv", structure_rows(found), ["state", "term"])
+        if found.coefficient is not None:
+            from ..identify.discovery import coefficient_rows
+
+            _write_csv(folder / "discovery_coefficient.csv", coefficient_rows(found), ["terms"])
     counts = {s: sum(f.status == s for f in fits) for s in ("ok", "non-identifiable", "inadmissible", "failed")}
     return counts, found, fits, procedure, law
 
@@ -169,6 +177,8 @@ def _report_discovery(found, out_dir) -> None:
     from ..identify.discovery import discovery_rows
 
     rows = discovery_rows(found)
+    if found.coefficient is not None:
+        _report_coefficient(found, out_dir)
     own = sum(1 for d in found if d.own_matches_law)
     pooled = {s: found.found(s) for s in found.term_names}
     if pooled and all(t is not None for t in pooled.values()):
@@ -185,6 +195,24 @@ def _report_discovery(found, out_dir) -> None:
         why = "; ".join(f"{s}: {n}" for s, n in found.notes.items())
         click.echo(f"discovery: {agree} of {len(rows)} applications recover the law's terms"
                    f"{' (' + why + ')' if why else ''} -> {out_dir / 'discovery.csv'}")
+
+
+def _report_coefficient(found, out_dir) -> None:
+    """The coefficient library's verdict (run when no rate of the coefficient is a law of it)."""
+    st = found.coefficient
+    own = sum(1 for d in found if d.law_matches)
+    if st.found:
+        scanned = (f"; {st.parameter[0]} = {st.parameter[1]:.3g} (quartiles {st.parameter[2]:.3g}-"
+                   f"{st.parameter[3]:.3g}) scanned per application" if st.parameter else "")
+        verdict = {True: "the law's terms", False: "not the law's terms", None: "no law terms to compare"}[
+            found.law_matches]
+        click.echo(f"discovery: the coefficient as a law of the speed, from {st.n_applications} applications: "
+                   f"{st.law(found.speed)}{scanned}; unexplained {st.unexplained:.1%}, bootstrap "
+                   f"{st.frequency:.2f} ({verdict}); alone, {own} of {len(found)} applications give the law's terms "
+                   f"-> {out_dir / 'discovery_coefficient.csv'}")
+    else:
+        click.echo(f"discovery: the coefficient is outside the library: {st.reason} -> "
+                   f"{out_dir / 'discovery_coefficient.csv'}")
 
 
 def _write_csv(target, rows, default_fields):

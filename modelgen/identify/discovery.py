@@ -40,14 +40,15 @@ import numpy as np
 import sympy as sp
 
 from ..errors import UserError
+from . import coefficient_library as _coefficients
 from . import library as _library
 from .base import FitOptions, Signals, coerce_options, prepare
 from .gauss_newton import correlation_time
 from .pooling import PooledSelection, PooledStructure
 from .sparse import SparseRegression, SubsetRegression, scan_supports
 
-__all__ = ["Discovery", "DiscoveryOptions", "DiscoverySetup", "ProcedureDiscovery", "RateScan", "discover",
-           "discover_procedure", "discovery_rows", "features_of", "prepare_discovery", "scan_application",
+__all__ = ["Discovery", "DiscoveryOptions", "DiscoverySetup", "ProcedureDiscovery", "RateScan", "coefficient_rows",
+           "discover", "discover_procedure", "discovery_rows", "features_of", "prepare_discovery", "scan_application",
            "structure_rows"]
 
 #: TVR weight (s^2) of the coefficient column when no options are given
@@ -66,7 +67,14 @@ class DiscoveryOptions:
     over RMS of every input feature for an application to count as excited; consistency:
     the smallest |mean| / standard deviation across the pool of every coefficient of an
     admissible support; n_bootstrap, seed: resamples of the pool for the inclusion
-    frequencies; min_pool: fewer pooled applications than this report per-application terms.
+    frequencies; min_pool: fewer pooled applications than this report per-application terms;
+    coefficient_library: when the coefficient has no pooled rate structure (or is not a
+    measured state), try it as an algebraic / slip-memory law of the speed
+    (:mod:`.coefficient_library`); sign_agreement: the smallest share of pooled
+    applications in which each of that structure's terms has one sign; max_spread: the
+    largest upper / lower quartile over the pool of its scanned parameter; max_unexplained: the
+    largest median share of the coefficient's variation beyond noise that it may leave
+    unexplained (else: outside the library).
     """
 
     degree: int = 3
@@ -79,6 +87,10 @@ class DiscoveryOptions:
     n_bootstrap: int = 50
     seed: int = 0
     min_pool: int = 5
+    coefficient_library: bool = True
+    sign_agreement: float = 0.9
+    max_unexplained: float = 0.2
+    max_spread: float = 2.0
 
     def __post_init__(self):
         from modelgen.errors import UserError
@@ -91,11 +103,19 @@ class DiscoveryOptions:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
                 raise UserError(f"discovery option {name} must be an integer in [{lo}, {hi}], got {value!r}")
-        for name in ("tolerance", "min_variation", "consistency"):
+        if not isinstance(self.coefficient_library, bool):
+            raise UserError(f"discovery option coefficient_library must be true or false, got "
+                            f"{self.coefficient_library!r}")
+        for name in ("tolerance", "min_variation", "consistency", "sign_agreement", "max_unexplained"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                     or value < 0:
                 raise UserError(f"discovery option {name} must be a finite number >= 0, got {value!r}")
+        if self.sign_agreement > 1:
+            raise UserError(f"discovery option sign_agreement must be in [0, 1], got {self.sign_agreement!r}")
+        if isinstance(self.max_spread, bool) or not isinstance(self.max_spread, (int, float)) or \
+                not self.max_spread >= 1:
+            raise UserError(f"discovery option max_spread must be a number >= 1, got {self.max_spread!r}")
 
     @classmethod
     def coerce(cls, options) -> DiscoveryOptions:
@@ -194,6 +214,11 @@ class Discovery:
     variation: float = float("nan")
     excited: bool = False
     in_pool: bool = False
+    law_terms: list | None = None
+    law_value: float = float("nan")
+    law_matches: bool | None = None
+    law_unexplained: float = float("nan")
+    law_in_pool: bool = False
 
 
 @dataclass
@@ -378,7 +403,12 @@ class ProcedureDiscovery:
     """Discovery over a procedure: ``applications`` (one :class:`Discovery` each, in order),
     ``structure`` per state (:class:`~.pooling.PooledStructure`, or None without pooling),
     ``term_names`` per state, ``expected`` (the law's terms per state, or None),
-    ``settings``, ``notes`` (why a state has no pooled structure)."""
+    ``settings``, ``notes`` (why a state has no pooled structure); ``coefficient``: the
+    :class:`~.coefficient_library.CoefficientStructure` of the coefficient as a law of the
+    speed (None when the rate library found the coefficient's rate, or the pass did not
+    run), ``coefficient_expected``: the law's coefficient in that library's terms (or
+    None), ``coefficient_state``: the state that is the coefficient (or None), ``speed``:
+    the speed input's name."""
 
     applications: list
     structure: dict
@@ -386,6 +416,55 @@ class ProcedureDiscovery:
     expected: dict | None
     settings: DiscoveryOptions
     notes: dict = field(default_factory=dict)
+    coefficient: object = None
+    coefficient_expected: list | None = None
+    coefficient_state: str | None = None
+    speed: str = ""
+    coefficient_scans: list = field(default_factory=list, repr=False)
+    _exponents: list = field(default_factory=list, repr=False)
+
+    def rate_law(self) -> list[str] | None:
+        """The pooled rate structure of the coefficient when it is a law of it: its terms,
+        or None when there is none or it does not depend on the coefficient itself (a rate
+        without the coefficient in it has no relaxation: the coefficient would drift
+        without bound, which no friction law does; the coefficient library is tried)."""
+        state = self.coefficient_state
+        terms = self.found(state) if state is not None else None
+        if terms is None:
+            return None
+        j = list(self.term_names).index(state)
+        lib_names = self.term_names[state]
+        exponents = self._exponents[j] if self._exponents else None
+        if exponents is None:
+            return terms
+        if not any(exponents[lib_names.index(t)][j] > 0 for t in terms):
+            return None
+        return terms
+
+    def discovered(self) -> tuple[str, object]:
+        """The coefficient's discovered structure: ``("rate", terms of its rate)`` when the
+        rate library found one (:meth:`rate_law`), ``("coefficient", terms)`` when the
+        coefficient library did, else ``("outside", reason)``."""
+        state = self.coefficient_state
+        if self.rate_law() is not None:
+            return "rate", self.rate_law()
+        if self.coefficient is not None and self.coefficient.found:
+            return "coefficient", list(self.coefficient.terms)
+        reason = self.coefficient.reason if self.coefficient is not None else self.notes.get(state or "", "")
+        return "outside", reason or "no structure of the library describes the coefficient"
+
+    @property
+    def law_matches(self) -> bool | None:
+        """Whether the discovered structure of the coefficient is the law's (None when the
+        law's structure is not expressible in either library)."""
+        kind, terms = self.discovered()
+        if kind == "rate":
+            if self.expected is None:
+                return None
+            return set(terms) == set(self.expected[self.coefficient_state])
+        if self.coefficient_expected is None:
+            return None if self.expected is None else False
+        return kind == "coefficient" and set(terms) == set(self.coefficient_expected)
 
     def __iter__(self):
         return iter(self.applications)
@@ -505,7 +584,89 @@ def discover_procedure(procedure, law, degree: int = 3, options=None, settings=N
     result = ProcedureDiscovery(collect.found, structure, names, setup.expected, settings, notes)
     for d, data in zip(collect.found, collect.refit):
         _report_structure(d, data, result)
+    _coefficient_pass(result, setup, apps, opts, settings, executor, chunk_size, progress)
     return result
+
+
+def _speed_input(prepared) -> str | None:
+    """The law's input measured as the sliding speed, or None."""
+    return next((s.name for s in prepared.law.inputs if prepared.column(s.name) == "velocity"), None)
+
+
+def _coefficient_chunk(task) -> list:
+    speed_column, coefficient_column, tau, apps, n_blocks = task
+    out = []
+    for app in apps:
+        if getattr(app, "status", "ok") != "ok":
+            out.append(None)
+            continue
+        try:
+            signals = Signals(app)
+            v = signals.quadratic(speed_column, tau)
+            out.append(_coefficients.scan(int(app.id), signals.time, v, signals.raw(coefficient_column), n_blocks))
+        except UserError:
+            raise
+        except Exception:                      # one bad application must not stop the procedure
+            out.append(None)
+    return out
+
+
+def _coefficient_pass(result: ProcedureDiscovery, setup: DiscoverySetup, apps, opts, settings: DiscoveryOptions,
+                      executor, chunk_size: int, progress) -> None:
+    """The coefficient library (module :mod:`.coefficient_library`) when the coefficient's
+    rate has no pooled structure that is a law of it (:meth:`ProcedureDiscovery.rate_law`):
+    scan every application, pool, and write the verdict into ``result`` and its applications."""
+    prepared = setup.prepared
+    law = prepared.law
+    coefficient = law.coefficient
+    result.coefficient_state = coefficient.name if coefficient.is_Symbol and coefficient.name in \
+        prepared.states else None
+    result._exponents = [r.exponents for r in setup.library.rates]
+    speed = _speed_input(prepared)
+    result.speed = speed or ""
+    if speed is not None:
+        result.coefficient_expected = _coefficients.expected_terms(law, speed)
+    if not settings.coefficient_library or speed is None or result.rate_law() is not None:
+        return
+    task = (prepared.column(speed), prepared.coefficient_column, opts.tau_inputs)
+    if executor is None:
+        scans = [x for app in apps for x in _coefficient_chunk(task + ([app], settings.n_blocks))]
+    else:
+        from ..runtime.executor import chunks
+
+        scans = [x for part in executor.map(_coefficient_chunk, [task + (part, settings.n_blocks)
+                                                                 for part in chunks(apps, chunk_size)])
+                 for x in part]
+    scans = [sc for sc in scans if sc is not None]
+    pool = [] if settings.pool == "none" else \
+        [sc for sc in scans if settings.pool == "all" or sc.variation >= settings.min_variation]
+    structure = _coefficients.select(pool, settings.sign_agreement, settings.tolerance, settings.max_unexplained,
+                                     settings.n_bootstrap, settings.seed, speed, settings.max_spread)
+    if len(pool) < settings.min_pool:
+        structure.support, structure.terms = None, None
+        structure.reason = ("pooling is off; per-application selections only" if settings.pool == "none" else
+                            f"{len(pool)} applications with varying speed (need >= {settings.min_pool}) for the "
+                            "coefficient library; per-application selections only")
+    _record_coefficient(result, scans, {sc.application for sc in pool}, structure, settings, speed)
+
+
+def _record_coefficient(result: ProcedureDiscovery, scans, pooled_ids: set, structure, settings, speed) -> None:
+    """Each application's own coefficient-library selection and the pooled verdict."""
+    by_id = {d.application: d for d in result.applications}
+    for sc in scans:
+        d = by_id.get(sc.application)
+        if d is None:
+            continue
+        if d.status == "failed" and d.reason.startswith("discovery needs every state measured"):
+            d.status, d.reason = "ok", "state rates not scanned: " + d.reason[len("discovery "):]
+        terms, value = _coefficients.own_selection(sc, settings.tolerance, settings.max_unexplained, speed)
+        d.law_terms, d.law_value, d.law_in_pool = terms, value, sc.application in pooled_ids
+        if structure.support is not None:
+            d.law_unexplained = float(sc.unexplained[structure.support])
+        if result.coefficient_expected is not None:
+            d.law_matches = terms is not None and set(terms) == set(result.coefficient_expected)
+    result.coefficient = structure
+    result.coefficient_scans = scans
 
 
 def _report_structure(d: Discovery, data: dict, found: ProcedureDiscovery) -> None:
@@ -556,9 +717,27 @@ def discovery_rows(found) -> list[dict]:
             for term, value in coefs.items():
                 row[f"coef_{state}[{term}]"] = value
                 row[f"z_{state}[{term}]"] = d.z.get(state, {}).get(term, np.nan)
+        if d.law_in_pool or d.law_terms is not None or d.law_matches is not None:
+            row["coefficient_terms"] = " + ".join(d.law_terms) if d.law_terms else "outside the library"
+            row["coefficient_scanned"] = d.law_value
+            row["coefficient_in_pool"] = d.law_in_pool
+            row["coefficient_unexplained"] = d.law_unexplained
+            row["coefficient_matches_law"] = d.law_matches
         rows.append(row)
     names = list(dict.fromkeys(k for r in rows for k in r))
     return [{k: r.get(k, "") for k in names} for r in rows]
+
+
+def coefficient_rows(found: ProcedureDiscovery) -> list[dict]:
+    """Rows for ``discovery_coefficient.csv``: one per candidate structure of the
+    coefficient library (terms, scanned parameter and its median over the pool, pooled
+    score, sign agreement, median unexplained share, admissible, chosen); empty when the
+    coefficient library did not run."""
+    st = found.coefficient
+    if st is None:
+        return []
+    return [{**c, "n_applications": st.n_applications, "verdict": st.law(found.speed or "v")}
+            for c in st.candidates]
 
 
 def structure_rows(found: ProcedureDiscovery) -> list[dict]:
