@@ -24,6 +24,13 @@ Two selections, both reported per application:
   tell the law's terms from terms that absorb dynamics the law does not contain; many
   applications with scattered parameters can (docs/identification.md, *Discovery*).
 
+When no pooled rate of the coefficient is a law of it (none is consistent, the one found
+does not contain the coefficient itself, or the law has no measured state), the
+coefficient itself is tried as a law of the speed (:mod:`.coefficient_library`: Stribeck
+falls and the rate-and-state ageing state with their nonlinear parameter scanned), pooled
+over the applications whose speed varies; :meth:`ProcedureDiscovery.discovered` says which
+structure was found, or that the data lie outside both libraries.
+
 An application's inputs *vary* when every input feature's standard deviation over the
 application is at least ``min_variation`` (20 %) of its RMS: stop brakings and steps do,
 a drag at a held set point does not (its feature columns are collinear with the constant
@@ -606,8 +613,8 @@ def _coefficient_chunk(task) -> list:
             out.append(_coefficients.scan(int(app.id), signals.time, v, signals.raw(coefficient_column), n_blocks))
         except UserError:
             raise
-        except Exception:                      # one bad application must not stop the procedure
-            out.append(None)
+        except Exception as exc:               # one bad application must not stop the procedure
+            out.append((int(app.id), f"coefficient library raised {type(exc).__name__}: {exc}"))
     return out
 
 
@@ -637,7 +644,11 @@ def _coefficient_pass(result: ProcedureDiscovery, setup: DiscoverySetup, apps, o
         scans = [x for part in executor.map(_coefficient_chunk, [task + (part, settings.n_blocks)
                                                                  for part in chunks(apps, chunk_size)])
                  for x in part]
-    scans = [sc for sc in scans if sc is not None]
+    for failed in (x for x in scans if isinstance(x, tuple)):
+        d = next((d for d in result.applications if d.application == failed[0]), None)
+        if d is not None:
+            d.reason = "; ".join(r for r in (d.reason, failed[1]) if r)
+    scans = [sc for sc in scans if sc is not None and not isinstance(sc, tuple)]
     pool = [] if settings.pool == "none" else \
         [sc for sc in scans if settings.pool == "all" or sc.variation >= settings.min_variation]
     structure = _coefficients.select(pool, settings.sign_agreement, settings.tolerance, settings.max_unexplained,
