@@ -451,13 +451,16 @@ class ProcedureDiscovery:
     def discovered(self) -> tuple[str, object]:
         """The coefficient's discovered structure: ``("rate", terms of its rate)`` when the
         rate library found one (:meth:`rate_law`), ``("coefficient", terms)`` when the
-        coefficient library did, else ``("outside", reason)``."""
+        coefficient library did, ``("not pooled", reason)`` when too few applications vary
+        (or pooling is off), else ``("outside", reason)``."""
         state = self.coefficient_state
         if self.rate_law() is not None:
             return "rate", self.rate_law()
         if self.coefficient is not None and self.coefficient.found:
             return "coefficient", list(self.coefficient.terms)
         reason = self.coefficient.reason if self.coefficient is not None else self.notes.get(state or "", "")
+        if "per-application selections only" in reason:
+            return "not pooled", reason
         return "outside", reason or "no structure of the library describes the coefficient"
 
     @property
@@ -469,6 +472,8 @@ class ProcedureDiscovery:
             if self.expected is None:
                 return None
             return set(terms) == set(self.expected[self.coefficient_state])
+        if kind == "not pooled":
+            return None
         if self.coefficient_expected is None:
             return None if self.expected is None else False
         return kind == "coefficient" and set(terms) == set(self.coefficient_expected)
