@@ -94,6 +94,8 @@ def test_stribeck_truth_is_discovered(tmp_path):
     assert st.coefficients["exp(-(v_r/v_s))"] > 0 and st.unexplained < 0.05
     assert "exp(-(v_r/0." in st.law()
     assert all(d.status == "ok" and d.law_in_pool for d in found.applications)
+    few = discover_procedure(list(procedure.applications())[:3], load_model("hoffmann_stribeck").law)
+    assert few.discovered()[0] == "not pooled" and few.law_matches is None     # too few to pool: no verdict
 
 
 def test_ratestate_truth_is_discovered(tmp_path):
