@@ -171,15 +171,20 @@ def score(records, thresholds, answers) -> dict:
 
 
 def choose(records, answers, shipped: dict) -> dict:
-    best, key = None, None
+    best, key, keys = None, None, []
     for values in itertools.product(*GRID.values()):
         th = dict(zip(GRID, values))
         s = score(records, th, answers)
         rates = [a[0] / a[1] for a in s.values()]
         distance = sum(abs(np.log(th[k] / shipped[k])) for k in GRID)
         k = (min(rates), sum(rates), -distance)
+        keys.append((k[:2], th, {t: a[0] for t, a in s.items()}))
         if key is None or k > key:
             best, key = th, k
+    ties = sum(k[0] == key[:2] for k in keys)
+    worst = min(keys, key=lambda k: k[0])
+    print(f"grid of {len(keys)} settings on the development seeds: {ties} reach the best (worst truth "
+          f"{100 * key[0]:.0f} %); the worst setting {worst[1]} gives right answers {worst[2]}")
     return best
 
 
@@ -194,7 +199,8 @@ def table(records, thresholds, answers, title) -> None:
         right = answers[r["truth"]]
         own_right = sum((o[1] is not None) if right[0] == "rate" else _same(o, right) for o in own)
         text = f"{got[0]}: {' + '.join(got[1])}" if got[1] else got[0]
-        print(f"| {r['truth']} | {r['seed']} | {text} | {'yes' if _same(got, right) else 'NO'} | {freq:.2f} | "
+        freq_text = f"{freq:.2f}" if np.isfinite(freq) else "–"
+        print(f"| {r['truth']} | {r['seed']} | {text} | {'yes' if _same(got, right) else 'NO'} | {freq_text} | "
               f"{own_right} of {len(own)} | {r['seconds']:.0f} |")
     s = score(records, thresholds, answers)
     print("\n| truth | right structure, pooled (seeds) | per application (own selection) |")
@@ -216,6 +222,8 @@ def main() -> int:
     parser.add_argument("--truths", default=",".join(TRUTHS))
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--store", default=None, help="folder for the per-procedure records (default: temporary)")
+    parser.add_argument("--cached", action="store_true",
+                        help="report from the records in --store only (procedures without one are left out, and said)")
     args = parser.parse_args()
     from modelgen.identify.discovery import DiscoveryOptions
 
@@ -227,6 +235,12 @@ def main() -> int:
     dev = [(t, s, args.applications, store) for t in truths for s in _seeds(args.dev_seeds)]
     test = [(t, s, args.applications, store) for t in truths for s in _seeds(args.seeds)]
     print(f"records in {store}; load average {os.getloadavg()[0]:.1f}", flush=True)
+    if args.cached:
+        missing = [t for t in dev + test if not (Path(store) / f"{t[0]}_{t[1]}_{t[2]}.pkl").exists()]
+        if missing:
+            print(f"left out (no record): {', '.join(f'{t[0]} {t[1]}' for t in missing)}")
+        dev = [t for t in dev if t not in missing]
+        test = [t for t in test if t not in missing]
     tasks = sorted(dev + test, key=lambda t: (t in test, t[1], truths.index(t[0])))   # dev first, seeds interleaved
     if args.jobs > 1:
         import multiprocessing as mp
