@@ -356,29 +356,21 @@ def default_study(path, ranges: dict | None = None) -> dict:
 
 def study_against_reference(path, repeat: int) -> dict:
     """The default-procedure M0 study (item 4) as it is and with the previous implementation
-    kept as the reference (full solves of a call one after another, snapshot solves with their
-    condition numbers, the second-level POD of the n-row vectors: ``SparseEvaluator.threads =
-    1``, ``solve_sets(accuracy=True)``, ``compressed(reference=True)``),
+    kept as the reference (LAPACK's every eigenvalue of every reduced set:
+    ``ReducedEvaluator.continuation = False``, the code of the previous ``main``),
     interleaved so both see the same load; medians of ``repeat``; every number compared."""
-    from modelgen.fe import evaluator
     from modelgen.fe.reduce import ReducedEvaluator
     from modelgen.fe.study import FEStudyOptions
     from modelgen.runtime.progress import Stages
     from modelgen.uq.study import StudyOptions, run_study
 
-    Sparse = evaluator.SparseEvaluator
-    compressed, threads, solve_sets = ReducedEvaluator.compressed, evaluator.THREADS, Sparse.solve_sets
-
     def run(reference: bool):
-        evaluator.THREADS = 1 if reference else threads
-        if reference:
-            ReducedEvaluator.compressed = lambda self, *a, **k: compressed(self, *a, **{**k, "reference": True})
-            Sparse.solve_sets = lambda self, *a, **k: solve_sets(self, *a, **{**k, "accuracy": True})
+        ReducedEvaluator.continuation = not reference
         try:
             return timed(lambda: run_study(None, options=StudyOptions(models=(str(path),), fe=FEStudyOptions()),
                                            stages=Stages(quiet=True)))
         finally:
-            evaluator.THREADS, ReducedEvaluator.compressed, Sparse.solve_sets = threads, compressed, solve_sets
+            ReducedEvaluator.continuation = True
 
     times, results = {"now": [], "reference": []}, {}
     for k in range(repeat):
@@ -408,6 +400,10 @@ def study_against_reference(path, repeat: int) -> dict:
           f"{fe_now['reduced']['dimension']} (reference {fe_ref['reduced']['dimension']}); max Re of the "
           f"{a.size} grid sets: largest difference {worst:.1e} 1/s (the reduced model's measured max-Re error "
           f"{tol:.1e}); {'same P(stable), verdicts and sensitivity' if same else 'NUMBERS DIFFER'}")
+    tracked = fe_now["reduced"].get("continuation", {})
+    nominal = np.abs(results["now"].models[name].nominal - results["reference"].models[name].nominal)
+    print(f"  continuation: {tracked.get('accepted')} of {tracked.get('sets')} study sets accepted; max Re of the "
+          f"nominal sets: largest difference {float(np.nanmax(nominal)):.1e} 1/s")
     print(f"  stage seconds now: {fe_now['reduced']['seconds']}, sensitivity {fe_now['seconds'].get('sensitivity')}")
     print(f"  stage seconds reference: {fe_ref['reduced']['seconds']}, sensitivity "
           f"{fe_ref['seconds'].get('sensitivity')}")

@@ -229,6 +229,11 @@ class ReducedEvaluator(MatrixEvaluator):
     """Eigenvalues of the POD-projected model, batched over parameter sets (module doc)."""
 
     backend = "reduced"
+    #: True: :meth:`eigenvalues` takes the band's eigenvalues of neighbouring sets from a
+    #: reference set's eigenbasis (:mod:`modelgen.fe.continuation`, certified per set;
+    #: LAPACK for the rest); False: LAPACK's every eigenvalue of every set (the previous
+    #: implementation, kept as the reference)
+    continuation = True
 
     def __init__(self, model, basis: Basis, region=None):
         super().__init__(model, region)
@@ -251,6 +256,9 @@ class ReducedEvaluator(MatrixEvaluator):
         #: False: the previous assembly (a batched solve with the projected mass per set, its
         #: singularity by an SVD per set), kept as the reference of :meth:`_first_order`
         self.fast = True
+        #: per call of :meth:`eigenvalues`: sets, and those the continuation accepted
+        self.tracked = {"sets": 0, "accepted": 0}
+        self._counts: list = []
         self._mass: dict = {}
 
     def __repr__(self):
@@ -475,38 +483,95 @@ class ReducedEvaluator(MatrixEvaluator):
             s = np.linalg.svd(np.nan_to_num(M), compute_uv=False)
         return ~(s[:, -1] > SINGULAR_MASS * s[:, 0])
 
-    def all_eigenvalues(self, params, progress=None) -> list[np.ndarray]:
+    def all_eigenvalues(self, params, progress=None, region=None) -> list[np.ndarray]:
         """Every eigenvalue of the reduced model per set (complex, descending real part);
-        ``progress(k)`` is called as each block of ``k`` sets is done."""
+        ``progress(k)`` is called as each block of ``k`` sets is done. ``region``: only the
+        eigenvalues in and near ``open_right(region)`` are needed (every one of those is
+        returned; others may be left out): :attr:`continuation` applies."""
         P = self.parameter_array(params)
         n = P.shape[1]
         size = min(CHUNK, max(1, -(-n // max(self.threads, 1))))
-        blocks = [P[:, start:start + size] for start in range(0, n, size)]
+        sequence = self._neighbours(P) if region is not None and self.tracks() else np.arange(n)
+        blocks = [P[:, sequence[start:start + size]] for start in range(0, n, size)]
+        self._counts = []
         with blas_threads(self.blas_threads):
             if self.threads > 1 and len(blocks) > 1:
                 from concurrent.futures import ThreadPoolExecutor
 
                 with ThreadPoolExecutor(self.threads) as pool:  # LAPACK releases the GIL
-                    parts = [_advanced(part, progress) for part in pool.map(self._chunk, blocks)]
+                    parts = [_advanced(part, progress)
+                             for part in pool.map(lambda block: self._chunk(block, region), blocks)]
             else:
-                parts = [_advanced(self._chunk(block), progress) for block in blocks]
-        return [lam for part in parts for lam in part]
+                parts = [_advanced(self._chunk(block, region), progress) for block in blocks]
+        self.tracked = {"sets": sum(k for k, _ in self._counts), "accepted": sum(a for _, a in self._counts)}
+        out: list = [None] * n
+        for i, lam in zip(sequence, (lam for part in parts for lam in part)):
+            out[i] = lam
+        return out
 
-    def _chunk(self, P) -> list[np.ndarray]:
+    def tracks(self) -> bool:
+        """Whether :meth:`eigenvalues` uses :mod:`modelgen.fe.continuation` (see :attr:`continuation`)."""
+        return self.continuation and self.fast and not self.system.coupled
+
+    def _neighbours(self, P: np.ndarray) -> np.ndarray:
+        """An order of the sets ``P`` that keeps neighbours (in the coefficients of K and D)
+        together, so that the blocks of :meth:`all_eigenvalues` hold neighbours."""
+        from .continuation import order
+
+        op = self.system.operating_point(P)
+        c = self.system.coefficients(P, op)
+        key = np.nan_to_num(np.concatenate([c[self.slices[k]] for k in ("M", "K", "D")]))
+        return order(key)
+
+    def _chunk(self, P, region=None) -> list[np.ndarray]:
         op = self.system.operating_point(P)
         c = self.system.coefficients(P, op)
         A, singular = self._first_order(op, c) if self.fast else self._state_matrices(op, c)
         singular = singular & op.valid
         ok = op.valid & ~singular
-        lam = np.full((P.shape[1], A.shape[1]), np.nan + 0j)
-        if ok.any():
-            lam[ok] = self._eigvals(A[ok])
-        out = [row for row in lam]
+        out: list = [None] * P.shape[1]
+        if ok.any() and region is not None and self.tracks():
+            for i, values in zip(np.flatnonzero(ok), self._tracked(A[ok], c[:, ok], region)):
+                out[i] = values
+        rest = np.flatnonzero(ok & np.array([v is None for v in out]))
+        if rest.size:
+            for i, values in zip(rest, self._eigvals(A[rest])):
+                out[i] = values
         for i in np.flatnonzero(singular):
             out[i] = self._pencil_eigenvalues(P[:, i:i + 1])
         for i in np.flatnonzero(~op.valid):
             out[i] = np.array([np.nan + 1j * np.nan])
         return [lam_i[sort_descending(lam_i)] for lam_i in out]
+
+    def _tracked(self, A: np.ndarray, c: np.ndarray, region) -> list:
+        """:func:`modelgen.fe.continuation.region_eigenvalues` of the valid, regular sets'
+        first-order matrices ``A`` with coefficients ``c`` (n_terms, N): per set the band's
+        eigenvalues, or None (LAPACK then). The structural rows ``d:2d`` of ``A`` are affine in
+        the coefficients of K and D, premultiplied by the inverse mass; sets with another mass
+        are grouped apart."""
+        from .continuation import GROUP, region_eigenvalues
+
+        d, m = self.d, A.shape[1]
+        out: list = [None] * A.shape[0]
+        cM = c[self.slices["M"]]
+        keys, inverse = np.unique(cM.T, axis=0, return_inverse=True)
+        inverse = np.reshape(inverse, -1)
+        for g, key in enumerate(keys):
+            rows = np.flatnonzero(inverse == g)
+            pre = self._premultiplied(np.ascontiguousarray(key)) if rows.size >= 2 * GROUP else None
+            if pre is None:
+                continue
+            nK, nD = pre[0].shape[0], pre[1].shape[0]
+            terms = np.zeros((nK + nD, d, m))
+            terms[:nK, :, :d] = pre[0].reshape(nK, d, d)
+            terms[nK:, :, d:] = pre[1].reshape(nD, d, d)
+            coef = np.concatenate([c[self.slices["K"]][:, rows], c[self.slices["D"]][:, rows]])
+            values, stats = region_eigenvalues(A[rows], terms, coef, slice(d, 2 * d), region)
+            for i, v in zip(rows, values):
+                out[i] = v
+            self._counts.append((0, stats["accepted"]))  # list.append: safe from the block threads
+        self._counts.append((A.shape[0], 0))
+        return out
 
     def _eigvals(self, A: np.ndarray) -> np.ndarray:
         if self._kernel is not None:
@@ -548,7 +613,7 @@ class ReducedEvaluator(MatrixEvaluator):
         part); ``progress`` as for :meth:`all_eigenvalues`."""
         region = resolve_region(region, self.region)
         return [lam if np.isnan(lam.real).any() else lam[in_region(lam, open_right(region))]
-                for lam in self.all_eigenvalues(params, progress)]
+                for lam in self.all_eigenvalues(params, progress, region=region)]
 
 
 def _advanced(part: list, progress) -> list:

@@ -319,6 +319,10 @@ class FEStability:
         seconds = time.perf_counter() - at
         self.report["reduced"]["seconds"]["sets"] = seconds
         self.report["reduced"]["seconds_per_set"] = seconds / n
+        self.report["reduced"]["continuation"] = {
+            **self.reduced.tracked,
+            "method": "the band's eigenvalues from a neighbouring set's eigenbasis, certified per set by Gershgorin "
+                      "discs of the rest (modelgen.fe.continuation); LAPACK for the sets not accepted"}
         return lam, exact, exact_tol
 
     def _without_failed(self, values: np.ndarray, verdicts: list, applications: np.ndarray) -> list:

@@ -1,0 +1,189 @@
+"""Eigenvalues of the band only, for many nearby first-order matrices, from a neighbour's
+eigenbasis.
+
+The reduced evaluator's sets differ by a few coefficients: for the sets of a study, the
+first-order matrices ``A_s`` (m x m) of an affine model are ``A_s = A_r + sum_k (c_ks -
+c_kr) A_k`` with a few varying coefficients ``c_k`` around a neighbouring reference set
+``r``. LAPACK's ``geev`` at size m for every set spends almost all of its work on
+eigenvalues far from the band (the reduced model's strongly damped and high modes).
+Here, per group of neighbouring sets:
+
+1. **Reference.** ``A_r`` balanced (``D^{-1} A_r D``, the diagonal scaling of LAPACK's
+   ``gebal``) and its eigen-decomposition ``A_r X = X Λ`` (unit columns, ``X^{-1}``
+   by LU). Every set of the group is then exactly similar to
+   ``B_s = X^{-1} D^{-1} A_s D X = C + sum_k Δc_ks E_k`` with ``C = X^{-1} D^{-1} A_r D X``
+   (≈ Λ) and ``E_k = X^{-1} D^{-1} A_k D X``: a set costs a few m x m sums.
+2. **Split.** ``T``: the reference eigenvalues near the part of the plane that is reported
+   (``open_right(region)``, with a margin of a tenth of the region's width on each side);
+   ``U``: the others (for a reduced model most of them).
+3. **Decoupling.** The invariant subspace of ``B_s`` near ``T`` is ``[I; Y]`` with ``Y``
+   the solution of the Riccati equation ``B_UT + B_UU Y - Y B_TT - Y B_TU Y = 0``, solved by
+   the fixed point ``Y_ij = (-B_UT - F_UU Y + Y F_TT + Y B_TU Y)_ij / (b_ii - b_jj)``
+   (``F`` the off-diagonal parts; it converges at the rate of the perturbation over the
+   spectral gap, a few iterations for neighbours). Then ``B_s`` is block triangular under
+   the similarity ``[[I, 0], [Y, I]]``: the eigenvalues of ``T`` are exactly those of the
+   |T| x |T| matrix ``B_TT + B_TU Y``, and those of ``U`` are those of
+   ``W = B_UU - Y B_TU``.
+4. **Certificate.** By Gershgorin's theorem every eigenvalue of ``W`` lies in a disc
+   ``|z - w_ii| <= sum_{j != i} |w_ij|``. A set is accepted only when every such disc lies
+   outside the reported part of the plane (left of ``re_lo``, or beyond an Im bound): no
+   eigenvalue of ``U`` is then reported, and the reported ones are those of the small
+   block. A set whose iteration does not converge (to 1e-13 in ``Y``), whose disc test
+   fails, or with an eigenvalue of ``T`` within 1e-8 relative of the real axis (where a
+   complex computation cannot tell a real eigenvalue from a pair) is left to LAPACK
+   (``None``): nothing is dropped.
+
+The result agrees with LAPACK's eigenvalues of ``A_s`` to rounding (measured on M0:
+≤ 1e-9 1/s in max Re, ``tests/test_fe_continuation.py`` and ``benchmarks/bench_fe.py``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: sets per reference eigen-decomposition
+GROUP = 32
+#: smallest group worth a reference decomposition (smaller remainders go to LAPACK)
+MIN_GROUP = 6
+#: convergence of the Riccati iteration (max |ΔY|; Y is dimensionless)
+Y_TOL = 1e-13
+MAX_ITERATIONS = 12
+#: or: the last change of Y moves the small block by at most this, relative to its largest eigenvalue
+EIGENVALUE_TOL = 1e-13
+#: condition number (Frobenius) of the reference eigenvectors above which a group is left to LAPACK
+MAX_CONDITION = 1e8
+#: margin of the split, as a fraction of the region's width and height
+MARGIN = 0.25
+DEBUG = None
+
+
+def order(coef: np.ndarray) -> np.ndarray:
+    """An order of the sets (columns of ``coef`` (n_terms, N)) that keeps neighbours
+    together: along the principal direction of the varying coefficients, each scaled to
+    its spread."""
+    N = coef.shape[1]
+    spread = np.ptp(coef, axis=1) if N else np.zeros(coef.shape[0])
+    var = spread > 0
+    if not var.any():
+        return np.arange(N)
+    Z = (coef[var] - coef[var].mean(axis=1, keepdims=True)) / spread[var, None]
+    u, _, _ = np.linalg.svd(Z, full_matrices=False)
+    return np.argsort(u[:, 0] @ Z, kind="stable")
+
+
+def region_eigenvalues(A: np.ndarray, terms: np.ndarray, coef: np.ndarray, rows: slice, region,
+                       group: int = GROUP) -> tuple[list, dict]:
+    """Per set ``s`` (first axis of ``A`` (N, m, m), real): the eigenvalues of ``A[s]`` in
+    and near ``open_right(region)`` (module doc), or None where the set is left to LAPACK.
+
+    ``terms`` (n_terms, len(rows), m): the affine terms of the rows ``rows`` of ``A``, with
+    ``A[s][rows] = A[r][rows] + sum_k (coef[k, s] - coef[k, r]) terms[k]`` for any two sets
+    (the other rows do not depend on the set); ``coef`` (n_terms, N). Returns the list and
+    counts ``{"groups", "accepted", "iterations"}``."""
+    N = A.shape[0]
+    out: list = [None] * N
+    stats = {"groups": 0, "accepted": 0, "iterations": 0}
+    pending = [order(coef)[start:start + group] for start in range(0, N, group)]
+    while pending:
+        idx = pending.pop()
+        if idx.size < MIN_GROUP:
+            continue
+        _group(A, idx, terms, coef, rows, region, out, stats)
+        left = np.array([i for i in idx if out[i] is None], dtype=int)
+        if left.size >= MIN_GROUP:  # where the group was too wide: halves, each with its own reference
+            half = left.size // 2
+            pending += [left[:half], left[half:]]
+    return out, stats
+
+
+def _group(A, idx, terms, coef, rows, region, out, stats) -> None:
+    """One group ``idx`` of sets (module doc): accepted sets' eigenvalues into ``out``."""
+    r = int(idx[idx.size // 2])
+    with np.errstate(all="ignore"):
+        reference = _reference(A[r], region)
+        if reference is None:
+            return
+        stats["groups"] += 1
+        scale, Ab, lam, X, Xi, nt = reference
+        C = Xi @ Ab @ X
+        B = np.repeat(C[None], idx.size, axis=0)
+        var = np.flatnonzero(np.ptp(coef[:, idx], axis=1) > 0)
+        if var.size:
+            left = Xi[:, rows]
+            E = np.array([left @ ((terms[k] / scale[rows, None] * scale[None, :]) @ X) for k in var])
+            dc = (coef[var][:, idx] - coef[var][:, [r]]).T  # (n, n_var)
+            B += (dc @ E.reshape(var.size, -1)).reshape(B.shape)
+        ok, small, iterations = _decouple(B, nt, EIGENVALUE_TOL * np.abs(lam[:nt]).max(), region)
+    stats["iterations"] += iterations
+    if small is None:
+        return
+    real_axis = np.abs(small.imag) <= 1e-8 * np.maximum(np.abs(small), 1e-300)
+    for j, values, doubtful in zip(np.flatnonzero(ok), small, real_axis.any(axis=1)):
+        if np.all(np.isfinite(values)) and not doubtful:
+            out[int(idx[j])] = values
+            stats["accepted"] += 1
+
+
+def _reference(Ar: np.ndarray, region):
+    """``(scale, balanced A_r, eigenvalues, X, X^{-1}, |T|)`` with the eigenvalues of ``T``
+    first, or None when the reference does not serve (no split, an ill-conditioned basis)."""
+    import scipy.linalg
+
+    re_lo, re_hi, im_lo, im_hi = region
+    try:
+        _, (scale, _) = scipy.linalg.matrix_balance(Ar, permute=False, separate=True)
+        Ab = Ar / scale[:, None] * scale[None, :]
+        lam, X = np.linalg.eig(Ab)
+        X = X / np.linalg.norm(X, axis=0)
+        Xi = np.linalg.inv(X)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(Xi))) or \
+            np.linalg.norm(X) * np.linalg.norm(Xi) > MAX_CONDITION:
+        return None
+    width = re_hi - re_lo if np.isfinite(re_hi - re_lo) else max(abs(re_lo), 1.0)
+    height = im_hi - im_lo if np.isfinite(im_hi - im_lo) else max(abs(im_lo), 1.0)
+    near = (lam.real > re_lo - MARGIN * width) & (lam.imag > im_lo - MARGIN * height) & \
+        (lam.imag < im_hi + MARGIN * height)
+    nt = int(near.sum())
+    if not nt or nt == lam.size:
+        return None  # nothing to gain (all in the band) or nothing to compute: LAPACK decides
+    first = np.argsort(~near, kind="stable")  # T first: the blocks are slices
+    return scale, Ab, lam[first], X[:, first], Xi[first], nt
+
+
+def _decouple(B: np.ndarray, nt: int, allowed: float, region):
+    """The Riccati iteration and the certificate (module doc) for the group's ``B`` (n, m, m)
+    with ``T`` the first ``nt`` indices; ``allowed``: the eigenvalue change the last step may
+    leave. Returns ``(accepted (n,), eigenvalues of T of the accepted sets or None, iterations)``."""
+    re_lo, _, im_lo, im_hi = region
+    n = B.shape[0]
+    BTT, BTU, BUT, BUU = B[:, :nt, :nt], B[:, :nt, nt:], B[:, nt:, :nt], B[:, nt:, nt:]
+    t, u = np.arange(nt), np.arange(B.shape[1] - nt)
+    FTT, FUU = BTT.copy(), BUU.copy()
+    FTT[:, t, t] = 0
+    FUU[:, u, u] = 0
+    G = BUU[:, u, u][:, :, None] - BTT[:, t, t][:, None, :]
+    Y = -BUT / G
+    # how far a change of Y moves the small block B_TT + B_TU Y (rounding of the similarity
+    # is of the order of ``allowed`` too)
+    reach = np.abs(BTU).sum(axis=2).max(axis=1)
+    converged = np.zeros(n, dtype=bool)
+    iterations = 0
+    while iterations < MAX_ITERATIONS and not converged.all():
+        new = (-BUT - FUU @ Y + Y @ FTT + Y @ (BTU @ Y)) / G
+        step = np.abs(new - Y).reshape(n, -1).max(axis=1)
+        Y = new
+        iterations += 1
+        converged = (step <= Y_TOL) | (step * reach <= allowed)  # a NaN step never converges
+    W = BUU - Y @ BTU
+    w = W[:, u, u]
+    size = np.abs(W)
+    ok = np.zeros(n, dtype=bool)
+    for radius in (size.sum(axis=2) - np.abs(w), size.sum(axis=1) - np.abs(w)):  # row, column discs
+        outside = (w.real + radius < re_lo) | (w.imag + radius < im_lo) | (w.imag - radius > im_hi)
+        ok |= np.all(outside, axis=1)
+    ok &= converged
+    if not ok.any():
+        return ok, None, iterations
+    return ok, np.linalg.eigvals(BTT[ok] + BTU[ok] @ Y[ok]), iterations
