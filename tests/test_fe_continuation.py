@@ -1,0 +1,117 @@
+"""The band's eigenvalues from a neighbour's eigenbasis (modelgen.fe.continuation) against LAPACK."""
+
+import numpy as np
+import pytest
+
+from modelgen.fe import continuation
+from modelgen.fe.cea import in_region, open_right
+from modelgen.fe.example import write_example
+
+REGION = (-50.0, 100.0, 0.0, 500.0)
+
+
+def family(n_pairs=20, seed=0, mover=None):
+    """A real first-order family ``A(k) = A0 + k A1`` (m = 2 n_pairs): a few eigenvalue pairs
+    near the region, the others far left; ``mover``: (Re at k = 0, Re at k = 1) of one pair
+    that moves by that much (from far outside into the region)."""
+    rng = np.random.default_rng(seed)
+    m = 2 * n_pairs
+    re = np.concatenate([rng.uniform(-30, 20, 4), rng.uniform(-5000, -300, n_pairs - 4)])
+    im = np.concatenate([rng.uniform(50, 450, 4), rng.uniform(10, 3000, n_pairs - 4)])
+    delta = np.zeros(n_pairs)
+    if mover is not None:
+        re[4], im[4] = mover[0], 300.0
+        delta[4] = mover[1] - mover[0]
+    blocks = lambda a, b: np.array([[a, b], [-b, a]])  # noqa: E731
+    L0 = np.zeros((m, m))
+    L1 = np.zeros((m, m))
+    for j in range(n_pairs):
+        L0[2 * j:2 * j + 2, 2 * j:2 * j + 2] = blocks(re[j], im[j])
+        L1[2 * j:2 * j + 2, 2 * j:2 * j + 2] = blocks(delta[j], 0.0)
+    V = np.eye(m) + 0.3 * rng.standard_normal((m, m))
+    Vi = np.linalg.inv(V)
+    A0 = V @ L0 @ Vi
+    A1 = V @ L1 @ Vi + 20.0 * rng.standard_normal((m, m))  # a non-commuting part: every mode moves
+    return A0, A1
+
+
+def evaluate(A0, A1, ks):
+    A = A0[None] + ks[:, None, None] * A1[None]
+    values, stats = continuation.region_eigenvalues(A, A1[None], ks[None, :], slice(0, A0.shape[0]), REGION)
+    return A, values, stats
+
+
+def same_band(values, A):
+    """Per accepted set: the reported eigenvalues (open right of the region) equal LAPACK's."""
+    worst = 0.0
+    for v, a in zip(values, A):
+        if v is None:
+            continue
+        lam = np.linalg.eigvals(a)
+        want, got = lam[in_region(lam, open_right(REGION))], v[in_region(v, open_right(REGION))]
+        assert got.size == want.size
+        if want.size:
+            worst = max(worst, float(np.abs(got[:, None] - want[None, :]).min(axis=1).max() / np.abs(want).max()))
+    return worst
+
+
+def test_neighbouring_sets_give_lapacks_band_eigenvalues():
+    A0, A1 = family()
+    ks = np.linspace(0.0, 0.02, 160)
+    A, values, stats = evaluate(A0, A1, np.random.default_rng(1).permutation(ks))
+    assert stats["accepted"] >= 0.9 * ks.size and stats["groups"] >= ks.size // continuation.GROUP
+    assert same_band(values, A) < 1e-11
+    # max Re as the study takes it
+    for v, a in zip(values, A):
+        if v is not None:
+            lam = np.linalg.eigvals(a)
+            assert abs(v[in_region(v, open_right(REGION))].real.max()
+                       - lam[in_region(lam, open_right(REGION))].real.max()) < 1e-9
+
+
+def test_a_mode_entering_the_band_from_far_outside_is_never_missed():
+    """A pair that moves from Re = -400 into the band across the sets: a group whose
+    reference holds it outside the band must either see it (certificate) or leave the set
+    to LAPACK, never report the band without it."""
+    A0, A1 = family(mover=(-400.0, 40.0), seed=3)
+    ks = np.linspace(0.0, 1.0, 96)  # far apart: the groups are wide
+    A, values, stats = evaluate(A0, A1, ks)
+    assert same_band(values, A) < 1e-9
+    assert stats["accepted"] < ks.size  # some sets were too far from their reference
+    entered = [j for j, a in enumerate(A) if np.any(in_region(np.linalg.eigvals(a), open_right(REGION))
+                                                    & (np.linalg.eigvals(a).imag > 250))]
+    assert entered  # the moving pair did enter the band at some sets
+
+
+def test_sets_near_the_real_axis_are_left_to_lapack():
+    rng = np.random.default_rng(5)
+    m = 12
+    A0 = np.diag(np.concatenate([[-10.0, 5.0], rng.uniform(-3000, -500, m - 2)]))  # two real eigenvalues in the band
+    A1 = rng.standard_normal((m, m))
+    _, values, _ = evaluate(A0, A1, np.linspace(0, 1e-3, 40))
+    assert all(v is None for v in values)
+
+
+@pytest.fixture(scope="module")
+def reduced(tmp_path_factory):
+    import modelgen
+
+    model = modelgen.load_model(write_example(tmp_path_factory.mktemp("cont"))["coulomb"])
+    return model.reduced({"Omega": [30.0, 90.0], "mu": [0.0, 0.5, 1.0]})
+
+
+def test_the_reduced_evaluator_with_and_without_continuation(reduced):
+    rng = np.random.default_rng(2)
+    sets = {"Omega": rng.uniform(30.0, 90.0, 600), "mu": rng.uniform(0.0, 1.0, 600)}
+    now = reduced.eigenvalues(sets)
+    assert reduced.tracked["sets"] == 600 and reduced.tracked["accepted"] > 300
+    try:
+        reduced.continuation = False
+        before = reduced.eigenvalues(sets)
+        assert reduced.tracked["accepted"] == 0
+    finally:
+        del reduced.continuation
+    for a, b in zip(now, before):
+        assert a.size == b.size
+        if b.size:
+            assert np.abs(a - b).max() <= 1e-9 * np.abs(b).max()
