@@ -45,6 +45,9 @@ import numpy as np
 GROUP = 32
 #: smallest group worth a reference decomposition (smaller remainders go to LAPACK)
 MIN_GROUP = 6
+#: a set joins a group when its first-order change reaches at most this fraction of the
+#: distance of every outside eigenvalue to the reported area
+ADMISSIBLE = 0.5
 #: convergence of the Riccati iteration (max |ΔY|; Y is dimensionless)
 Y_TOL = 1e-13
 MAX_ITERATIONS = 12
@@ -83,45 +86,55 @@ def region_eigenvalues(A: np.ndarray, terms: np.ndarray, coef: np.ndarray, rows:
     N = A.shape[0]
     out: list = [None] * N
     stats = {"groups": 0, "accepted": 0, "iterations": 0}
-    pending = [order(coef)[start:start + group] for start in range(0, N, group)]
-    while pending:
-        idx = pending.pop()
-        if idx.size < MIN_GROUP:
-            continue
-        _group(A, idx, terms, coef, rows, region, out, stats)
-        left = np.array([i for i in idx if out[i] is None], dtype=int)
-        if left.size >= MIN_GROUP:  # where the group was too wide: halves, each with its own reference
-            half = left.size // 2
-            pending += [left[:half], left[half:]]
+    rest = order(coef)
+    while rest.size >= MIN_GROUP:
+        done = _group(A, int(rest[min(group // 2, rest.size - 1)]), rest, terms, coef, rows, region, out, stats,
+                      group)
+        rest = rest[~np.isin(rest, done)]
     return out, stats
 
 
-def _group(A, idx, terms, coef, rows, region, out, stats) -> None:
-    """One group ``idx`` of sets (module doc): accepted sets' eigenvalues into ``out``."""
-    r = int(idx[idx.size // 2])
+def _group(A, r, candidates, terms, coef, rows, region, out, stats, group) -> np.ndarray:
+    """The group of reference ``r`` among the ``candidates`` (module doc): accepted sets'
+    eigenvalues into ``out``. Returns the sets it took (the others are for later groups):
+    those near enough to the reference (their first-order change, row by row of the
+    reference's eigenbasis, at most half the distance of each outside eigenvalue to the
+    reported area), at most ``group``; the reference's neighbours alone when it does not
+    serve (they are left to LAPACK)."""
+    re_lo, _, im_lo, im_hi = region
+    alone = np.unique(np.concatenate([[r], candidates[:max(group // 2, 1)]]))
     with np.errstate(all="ignore"):
         reference = _reference(A[r], region)
         if reference is None:
-            return
+            return alone
         stats["groups"] += 1
         scale, Ab, lam, X, Xi, nt = reference
+        var = np.flatnonzero(np.ptp(coef[:, candidates], axis=1) > 0)
+        left = Xi[:, rows]
+        E = np.array([left @ ((terms[k] / scale[rows, None] * scale[None, :]) @ X) for k in var])
+        outside = lam[nt:]
+        distance = np.max([re_lo - outside.real, im_lo - outside.imag, outside.imag - im_hi], axis=0)
+        reach = np.abs(E[:, nt:, :]).sum(axis=2) / distance  # (n_var, |U|)
+        ratio = (np.abs(coef[var][:, candidates] - coef[var][:, [r]]).T @ reach).max(axis=1) if var.size else \
+            np.zeros(candidates.size)
+        nearest = np.argsort(ratio, kind="stable")[:group]
+        idx = candidates[nearest[ratio[nearest] < ADMISSIBLE]]
+        if idx.size < MIN_GROUP:
+            return alone
         C = Xi @ Ab @ X
         B = np.repeat(C[None], idx.size, axis=0)
-        var = np.flatnonzero(np.ptp(coef[:, idx], axis=1) > 0)
         if var.size:
-            left = Xi[:, rows]
-            E = np.array([left @ ((terms[k] / scale[rows, None] * scale[None, :]) @ X) for k in var])
             dc = (coef[var][:, idx] - coef[var][:, [r]]).T  # (n, n_var)
             B += (dc @ E.reshape(var.size, -1)).reshape(B.shape)
         ok, small, iterations = _decouple(B, nt, EIGENVALUE_TOL * np.abs(lam[:nt]).max(), region)
     stats["iterations"] += iterations
-    if small is None:
-        return
-    real_axis = np.abs(small.imag) <= 1e-8 * np.maximum(np.abs(small), 1e-300)
-    for j, values, doubtful in zip(np.flatnonzero(ok), small, real_axis.any(axis=1)):
-        if np.all(np.isfinite(values)) and not doubtful:
-            out[int(idx[j])] = values
-            stats["accepted"] += 1
+    if small is not None:
+        real_axis = np.abs(small.imag) <= 1e-8 * np.maximum(np.abs(small), 1e-300)
+        for j, values, doubtful in zip(np.flatnonzero(ok), small, real_axis.any(axis=1)):
+            if np.all(np.isfinite(values)) and not doubtful:
+                out[int(idx[j])] = values
+                stats["accepted"] += 1
+    return idx
 
 
 def _reference(Ar: np.ndarray, region):
