@@ -115,3 +115,30 @@ def test_the_reduced_evaluator_with_and_without_continuation(reduced):
         assert a.size == b.size
         if b.size:
             assert np.abs(a - b).max() <= 1e-9 * np.abs(b).max()
+
+
+# ---------------------------------------------------------------- early stop of the CEA
+
+def test_a_band_with_far_more_eigenvalues_than_allowed_stops_early_with_the_count(tmp_path):
+    import modelgen
+    from modelgen.fe import cea
+
+    model = modelgen.load_model(write_example(tmp_path)["coulomb"])
+    M, D, K = (X[0] for X in model.evaluator().matrices({"mu": 0.5}))
+    region = model.region
+    # the inertia count predicts the band's eigenvalues of the damped, circulatory QEP
+    lam = np.linalg.eigvals(np.linalg.solve(*reversed(cea.companion(M.toarray(), D.toarray(), K.toarray()))))
+    true = int(np.sum((lam.imag > region[2]) & (lam.imag < region[3])))
+    predicted = cea.predicted_count(cea._Pencil(M, D, K), region[2], region[3])
+    assert abs(predicted - true) <= 2 and true > 5
+    # the mass in units 1e4 too large: the band fills with modes; stopped after PREDICT_AFTER shifts
+    wrong = 1e4 * M
+    many = cea.predicted_count(cea._Pencil(wrong, D, K), region[2], region[3])
+    assert many > 3 * true
+    r = cea.solve_region(wrong, D, K, region, cea.CEAOptions(max_eigenvalues=2 * true, dense_below=0))
+    assert not r.complete and r.factorizations == cea.PREDICT_AFTER
+    assert f"about {many} eigenvalues" in r.reason and "units" in r.reason
+    # a budget that allows them: no early stop (the cover goes on)
+    r = cea.solve_region(wrong, D, K, region, cea.CEAOptions(max_eigenvalues=10 * many, dense_below=0,
+                                                              max_shifts=6))
+    assert r.factorizations > cea.PREDICT_AFTER and "eigenvalues (inertia" not in r.reason

@@ -68,6 +68,7 @@ region, residual, realness and tolerance rules.
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -111,7 +112,10 @@ class CEAOptions:
     ``batch``: shifts placed and solved together per round (1: one at a time, each placed
     from all before it; a tall band's first round spreads its shifts evenly up the band);
     with an executor the shifts of a round run in parallel. The eigenvalues found depend on
-    ``batch``, never on the executor.
+    ``batch``, never on the executor. ``max_eigenvalues``: when the cover is not complete
+    after :data:`PREDICT_AFTER` shifts, the band's eigenvalues are counted in advance
+    (:func:`predicted_count`); more than this stops the solve at once, incomplete, with the
+    count in its reason (matrices in inconsistent units put thousands of modes in a band).
     """
 
     per_shift: int = 24
@@ -127,9 +131,11 @@ class CEAOptions:
     seed: int = 0
     blas_threads: int | None = 1
     batch: int = 1
+    max_eigenvalues: int = 2000
 
     def __post_init__(self):
         checks = (("per_shift", self.per_shift >= 1), ("max_shifts", self.max_shifts >= 1), ("batch", self.batch >= 1),
+                  ("max_eigenvalues", self.max_eigenvalues >= 1),
                   ("tol", self.tol >= 0), ("residual_tol", self.residual_tol > 0),
                   ("max_per_shift", self.max_per_shift >= self.per_shift), ("dense_below", self.dense_below >= 0),
                   ("krylov", self.krylov is None or self.krylov > self.per_shift + 1))
@@ -651,14 +657,46 @@ def _first_plan(rect, centre_re: float, tall: bool, options: CEAOptions) -> list
     return [(complex(centre_re, y0 + 0.5 * min(width, height)), options.per_shift)]
 
 
+#: shifts after which an incomplete cover counts the band's eigenvalues in advance
+PREDICT_AFTER = 4
+
+
+def predicted_count(pencil: _Pencil, im_lo: float, im_hi: float) -> int | None:
+    """The number of undamped modes with ``im_lo < ω < im_hi`` (pencil units): Sylvester's
+    inertia of the symmetric parts, negative pivots of ``sym(K) - ω² sym(M)`` in an LDLᵀ-like
+    factorisation (SuperLU, diagonal pivots, symmetric ordering), at both ends. Damping,
+    gyroscopic and circulatory terms move the modes, so this predicts the band's count (one
+    eigenvalue with ``Im λ > 0`` per mode), it does not prove it. None where it does not apply
+    (a mass with a zero or negative diagonal, e.g. a bordered law, or a failed factorisation)."""
+    M = 0.5 * (pencil.M + pencil.M.T)
+    if not np.all(M.diagonal() > 0):
+        return None
+    K = 0.5 * (pencil.K + pencil.K.T)
+
+    def below(w: float) -> int:
+        if w <= 0:
+            return 0
+        lu = sla.splu((K - (w * w) * M).tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                      options={"SymmetricMode": True})
+        return int(np.sum(lu.U.diagonal() < 0))
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return below(im_hi) - below(im_lo)
+    except (RuntimeError, ValueError):
+        return None
+
+
 def _cover_by_shifts(pencil: _Pencil, rect, centre_re: float, tall: bool, options: CEAOptions, executor):
     """Rounds of shifted solves until the trusted discs cover ``rect`` or the budget is
-    spent -> (shifts, factorizations, centres, radii, uncovered points)."""
+    spent -> (shifts, factorizations, centres, radii, uncovered points, reason to stop early)."""
     x0, x1, y0, y1 = rect
     step = 1e-7 * max(x1 - x0, y1 - y0)
     shifts: list[_Shift] = []
     factorizations = 0
     plan = _first_plan(rect, centre_re, tall, options)
+    counted, stop = False, ""
     while True:
         for shift in _solve_round(pencil, plan, options, step, executor):
             factorizations += 1
@@ -668,10 +706,18 @@ def _cover_by_shifts(pencil: _Pencil, rect, centre_re: float, tall: bool, option
         gaps = coverage.uncovered_points(rect, centres, radii)
         if not gaps or factorizations >= options.max_shifts:
             break
+        if not counted and factorizations >= PREDICT_AFTER:
+            counted = True
+            count = predicted_count(pencil, y0, y1)
+            if count is not None and count > options.max_eigenvalues:
+                stop = (f"the band holds about {count} eigenvalues (inertia count of the undamped symmetric part), "
+                        f"more than max_eigenvalues = {options.max_eigenvalues}: stopped after {factorizations} "
+                        "shifts; are the matrices in consistent units, or is the region wider than meant?")
+                break
         plan = _plan(gaps, shifts, rect, centre_re, tall, options, options.max_shifts - factorizations)
         if not plan:
             break
-    return shifts, factorizations, centres, radii, gaps
+    return shifts, factorizations, centres, radii, gaps, stop
 
 
 def _arnoldi(pencil: _Pencil, region, options: CEAOptions, executor=None) -> CEAResult:
@@ -681,8 +727,8 @@ def _arnoldi(pencil: _Pencil, region, options: CEAOptions, executor=None) -> CEA
     x0, x1, y0, y1 = rect
     centre_re = 0.5 * (x0 + x1)
     tall = y1 - y0 >= 2 * (x1 - x0)
-    shifts, factorizations, centres, radii, gaps = _cover_by_shifts(pencil, rect, centre_re, tall, options,
-                                                                    executor)
+    shifts, factorizations, centres, radii, gaps, stop = _cover_by_shifts(pencil, rect, centre_re, tall, options,
+                                                                          executor)
     lam, X, eta, _ = _merge([(s.lam, s.X, s.eta) for s in shifts])
     found = X[:, lam.imag >= 0]
     lam, X, eta = _mirror(lam, X, eta, open_right(region))
@@ -690,7 +736,7 @@ def _arnoldi(pencil: _Pencil, region, options: CEAOptions, executor=None) -> CEA
     return CEAResult(lam[order], eta[order], X[:, order], found, centres, radii,
                      coverage.covered_fraction(rect, centres, radii), not gaps,
                      sum(s.rejected for s in shifts), factorizations, sum(s.solves for s in shifts),
-                     reason="" if not gaps else f"region not covered after {factorizations} shifts")
+                     reason="" if not gaps else stop or f"region not covered after {factorizations} shifts")
 
 
 def _band_gap(rect, shifts) -> tuple[float, float] | None:

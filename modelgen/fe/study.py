@@ -367,6 +367,10 @@ class FEStability:
                                       "seconds": time.perf_counter() - started,
                                       "factorizations": int(sum(r.factorizations for r in results)),
                                       "solves": int(sum(r.solves for r in results))}
+        if any(r.method == "arnoldi" for r in results):
+            self.report["full_solves"]["search_bound"] = (
+                f"the shifts searched Re λ < {self.region[1]:g} only: an eigenvalue farther right that no trusted disc "
+                f"reaches is not found, so a stable or marginal verdict holds for Re λ < {self.region[1]:g}")
         return [r.eigenvalues for r in results], [r.tolerances for r in results]
 
     def _reduced_tolerance(self) -> float:
