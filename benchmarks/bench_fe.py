@@ -186,21 +186,25 @@ def dynamic_law_sets(repeat: int, n_sets: int = 2000) -> dict:
     rng = np.random.default_rng(0)
     sets = {"Omega": rng.uniform(40.0, 80.0, n_sets), "beta": rng.uniform(1500.0, 2500.0, n_sets)}
     runs = {"now": [], "reference": []}
+    results, accepted = {}, 0
     for _ in range(repeat):  # interleaved: both see the same load
-        for name, fast in (("now", True), ("reference", False)):
-            reduced.fast = fast
-            runs[name].append(timed(lambda: reduced.eigenvalues(sets))[0] / n_sets)
+        for name, tracked in (("now", True), ("reference", False)):  # reference: LAPACK for every set
+            reduced.continuation = tracked
+            t, results[name] = timed(lambda: reduced.eigenvalues(sets))
+            runs[name].append(t / n_sets)
+            if tracked:
+                accepted = reduced.tracked["accepted"]
+    reduced.continuation = True
     out = {name: statistics.median(values) for name, values in runs.items()}
-    reduced.fast = True
-    a = reduced.all_eigenvalues({k: v[:200] for k, v in sets.items()})
-    reduced.fast = False
-    b = reduced.all_eigenvalues({k: v[:200] for k, v in sets.items()})
-    reduced.fast = True
-    agree = max(float(np.abs(x - y).max() / np.abs(y).max()) for x, y in zip(a, b))
+    same = all(x.size == y.size for x, y in zip(results["now"], results["reference"]))
+    agree = max(float(np.abs(x - y).max() / np.abs(y).max()) for x, y in zip(results["now"], results["reference"])
+                if y.size)
     print(f"dynamic law (Ostermeyer, example pad on strip, n = {model.system.n}, reduced d = {reduced.d}, "
-          f"{reduced.size} first-order states): {1e3 * out['now']:.3f} ms per set over {n_sets} sets (previous "
-          f"assembly {1e3 * out['reference']:.3f} ms, ratio {out['reference'] / out['now']:.2f}); agree to "
-          f"{agree:.1e}")
+          f"{reduced.size} first-order states): {1e3 * out['now']:.3f} ms per set over {n_sets} sets ({accepted} by "
+          f"the continuation; LAPACK for every set {1e3 * out['reference']:.3f} ms, ratio "
+          f"{out['reference'] / out['now']:.2f}; runs {', '.join(f'{1e3 * x:.2f}' for x in runs['now'])} / "
+          f"{', '.join(f'{1e3 * x:.2f}' for x in runs['reference'])} ms); "
+          f"{'same counts, ' if same else 'COUNTS DIFFER, '}eigenvalues agree to {agree:.1e} relative")
     return {**out, "agree": agree, "d": reduced.d}
 
 
@@ -438,6 +442,10 @@ def main():
     work = tempfile.mkdtemp(prefix="bench_fe_")
     path = m0.write_model(folder, work)
     if args.study_reference:
+        if args.dynamic_law:
+            f = dynamic_law_sets(args.repeat)
+            print(f"  [{verdict(f['now'] <= 0.002)}] dynamic-law reduced set: {1e3 * f['now']:.3f} ms (<= 2 ms; LAPACK "
+                  f"for every set {1e3 * f['reference']:.3f} ms in this run, load {load()})")
         r = study_against_reference(path, args.repeat)
         same = r["same"] and r["worst"] <= r["tolerance"]
         print(f"\nACCEPTANCE (load average at start {start_load}, at end {load()})\n"

@@ -83,12 +83,18 @@ def test_a_mode_entering_the_band_from_far_outside_is_never_missed():
     assert entered  # the moving pair did enter the band at some sets
 
 
-def test_sets_near_the_real_axis_are_left_to_lapack():
+def test_real_eigenvalues_in_the_band_are_real_and_a_near_double_one_is_left_to_lapack():
     rng = np.random.default_rng(5)
     m = 12
-    A0 = np.diag(np.concatenate([[-10.0, 5.0], rng.uniform(-3000, -500, m - 2)]))  # two real eigenvalues in the band
     A1 = rng.standard_normal((m, m))
-    _, values, _ = evaluate(A0, A1, np.linspace(0, 1e-3, 40))
+    # two isolated real eigenvalues in the band (a band from Im = 0 holds them): real, as LAPACK gives them
+    A0 = np.diag(np.concatenate([[-10.0, 5.0], rng.uniform(-3000, -500, m - 2)]))
+    A, values, stats = evaluate(A0, A1, np.linspace(0, 1e-3, 40))
+    assert stats["accepted"] == 40 and same_band(values, A) < 1e-12
+    assert all(np.sum(v.imag == 0) == 2 and np.sum(in_region(v, open_right(REGION))) == 2 for v in values)
+    # a real eigenvalue within 1e-6 of another (a real pair or a complex pair?): LAPACK decides
+    A0 = np.diag(np.concatenate([[-10.0, -10.0 * (1 + 1e-9)], rng.uniform(-3000, -500, m - 2)]))
+    _, values, _ = evaluate(A0, 1e-9 * A1, np.linspace(0, 1e-3, 40))
     assert all(v is None for v in values)
 
 

@@ -28,10 +28,11 @@ Here, per group of neighbouring sets:
    ``|z - w_ii| <= sum_{j != i} |w_ij|``. A set is accepted only when every such disc lies
    outside the reported part of the plane (left of ``re_lo``, or beyond an Im bound): no
    eigenvalue of ``U`` is then reported, and the reported ones are those of the small
-   block. A set whose iteration does not converge (to 1e-13 in ``Y``), whose disc test
-   fails, or with an eigenvalue of ``T`` within 1e-8 relative of the real axis (where a
-   complex computation cannot tell a real eigenvalue from a pair) is left to LAPACK
-   (``None``): nothing is dropped.
+   block. An eigenvalue of ``T`` within 1e-8 relative of the real axis is real (imaginary
+   part 0) when no other one lies within 1e-6 relative (the matrix is real, so a complex
+   one has its conjugate beside it); a set whose iteration does not converge (to 1e-13 in
+   ``Y``), whose disc test fails, or with a near-real eigenvalue that is not isolated so
+   is left to LAPACK (``None``): nothing is dropped.
 
 The result agrees with LAPACK's eigenvalues of ``A_s`` to rounding (measured on M0:
 ≤ 1e-9 1/s in max Re, ``tests/test_fe_continuation.py`` and ``benchmarks/bench_fe.py``).
@@ -47,7 +48,7 @@ GROUP = 32
 MIN_GROUP = 6
 #: a set joins a group when its first-order change reaches at most this fraction of the
 #: distance of every outside eigenvalue to the reported area
-ADMISSIBLE = 0.5
+ADMISSIBLE = 1.0
 #: convergence of the Riccati iteration (max |ΔY|; Y is dimensionless)
 Y_TOL = 1e-13
 MAX_ITERATIONS = 12
@@ -96,12 +97,8 @@ def region_eigenvalues(A: np.ndarray, terms: np.ndarray, coef: np.ndarray, rows:
 
 def _group(A, r, candidates, terms, coef, rows, region, out, stats, group) -> np.ndarray:
     """The group of reference ``r`` among the ``candidates`` (module doc): accepted sets'
-    eigenvalues into ``out``. Returns the sets it took (the others are for later groups):
-    those near enough to the reference (their first-order change, row by row of the
-    reference's eigenbasis, at most half the distance of each outside eigenvalue to the
-    reported area), at most ``group``; the reference's neighbours alone when it does not
-    serve (they are left to LAPACK)."""
-    re_lo, _, im_lo, im_hi = region
+    eigenvalues into ``out``. Returns the sets it took (the others are for later groups);
+    the reference's neighbours alone when it does not serve (they are left to LAPACK)."""
     alone = np.unique(np.concatenate([[r], candidates[:max(group // 2, 1)]]))
     with np.errstate(all="ignore"):
         reference = _reference(A[r], region)
@@ -109,32 +106,75 @@ def _group(A, r, candidates, terms, coef, rows, region, out, stats, group) -> np
             return alone
         stats["groups"] += 1
         scale, Ab, lam, X, Xi, nt = reference
-        var = np.flatnonzero(np.ptp(coef[:, candidates], axis=1) > 0)
-        left = Xi[:, rows]
-        E = np.array([left @ ((terms[k] / scale[rows, None] * scale[None, :]) @ X) for k in var])
-        outside = lam[nt:]
-        distance = np.max([re_lo - outside.real, im_lo - outside.imag, outside.imag - im_hi], axis=0)
-        reach = np.abs(E[:, nt:, :]).sum(axis=2) / distance  # (n_var, |U|)
-        ratio = (np.abs(coef[var][:, candidates] - coef[var][:, [r]]).T @ reach).max(axis=1) if var.size else \
-            np.zeros(candidates.size)
-        nearest = np.argsort(ratio, kind="stable")[:group]
-        idx = candidates[nearest[ratio[nearest] < ADMISSIBLE]]
+        C = Xi @ Ab @ X
+        if terms is None:
+            idx, B = _generic(A, r, candidates, rows, scale, X, Xi, C, group)
+        else:
+            idx, B = _affine(r, candidates, terms, coef, rows, region, scale, lam[nt:], X, Xi, C, nt, group)
         if idx.size < MIN_GROUP:
             return alone
-        C = Xi @ Ab @ X
-        B = np.repeat(C[None], idx.size, axis=0)
-        if var.size:
-            dc = (coef[var][:, idx] - coef[var][:, [r]]).T  # (n, n_var)
-            B += (dc @ E.reshape(var.size, -1)).reshape(B.shape)
         ok, small, iterations = _decouple(B, nt, EIGENVALUE_TOL * np.abs(lam[:nt]).max(), region)
     stats["iterations"] += iterations
     if small is not None:
-        real_axis = np.abs(small.imag) <= 1e-8 * np.maximum(np.abs(small), 1e-300)
-        for j, values, doubtful in zip(np.flatnonzero(ok), small, real_axis.any(axis=1)):
-            if np.all(np.isfinite(values)) and not doubtful:
+        small, doubtful = _real_axis(small, region)
+        for j, values, bad in zip(np.flatnonzero(ok), small, doubtful):
+            if np.all(np.isfinite(values)) and not bad:
                 out[int(idx[j])] = values
                 stats["accepted"] += 1
     return idx
+
+
+def _real_axis(small: np.ndarray, region) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues of the small blocks (n, |T|) within 1e-8 relative of the real axis: real
+    (imaginary part 0, as LAPACK gives them for a real matrix) when no other eigenvalue of the
+    block lies within 1e-6 relative (the matrix is real: a non-real eigenvalue has its
+    conjugate next to it, and the band's split keeps the conjugate in ``T`` when the band
+    reaches the axis); ``doubtful`` (n,) where one is not isolated so (a real pair or a
+    complex pair cannot be told apart: LAPACK decides) or the band does not reach the axis."""
+    _, _, im_lo, im_hi = region
+    height = im_hi - im_lo if np.isfinite(im_hi - im_lo) else max(abs(im_lo), 1.0)
+    size = np.maximum(np.abs(small), 1e-300)
+    near = np.abs(small.imag) <= 1e-8 * size
+    if not near.any():
+        return small, np.zeros(small.shape[0], dtype=bool)
+    gaps = np.abs(small[:, :, None] - small[:, None, :])
+    gaps[:, np.arange(small.shape[1]), np.arange(small.shape[1])] = np.inf
+    isolated = gaps.min(axis=2) > 1e-6 * size
+    reaches = im_lo - MARGIN * height < 0 < im_hi + MARGIN * height
+    doubtful = np.any(near & ~isolated, axis=1) | (near.any(axis=1) & (not reaches))
+    return np.where(near & isolated, small.real + 0j, small), doubtful
+
+
+def _affine(r, candidates, terms, coef, rows, region, scale, outside, X, Xi, C, nt, group):
+    """The group's sets and their ``B`` from the affine terms: the candidates whose
+    first-order change, row by row of the reference's eigenbasis, reaches at most
+    :data:`ADMISSIBLE` of each outside eigenvalue's distance to the reported area, at most
+    ``group`` of them."""
+    re_lo, _, im_lo, im_hi = region
+    var = np.flatnonzero(np.ptp(coef[:, candidates], axis=1) > 0)
+    left = Xi[:, rows]
+    E = np.array([left @ ((terms[k] / scale[rows, None] * scale[None, :]) @ X) for k in var])
+    if var.size:
+        distance = np.max([re_lo - outside.real, im_lo - outside.imag, outside.imag - im_hi], axis=0)
+        reach = np.abs(E[:, nt:, :]).sum(axis=2) / distance  # (n_var, |U|)
+        ratio = (np.abs(coef[var][:, candidates] - coef[var][:, [r]]).T @ reach).max(axis=1)
+    else:
+        ratio = np.zeros(candidates.size)
+    nearest = np.argsort(ratio, kind="stable")[:group]
+    idx = candidates[nearest[ratio[nearest] < ADMISSIBLE]]
+    B = np.repeat(C[None], idx.size, axis=0)
+    if var.size and idx.size:
+        dc = (coef[var][:, idx] - coef[var][:, [r]]).T  # (n, n_var)
+        B += (dc @ E.reshape(var.size, -1)).reshape(B.shape)
+    return idx, B
+
+
+def _generic(A, r, candidates, rows, scale, X, Xi, C, group):
+    """The group's sets and their ``B`` without affine terms: the ``group`` candidates next
+    in the order, ``B = C + X^{-1} (D^{-1} (A_s - A_r) D)[rows] X`` (two products per set)."""
+    idx = candidates[:group]
+    change = (A[idx][:, rows, :] - A[r][rows]) / scale[rows, None] * scale[None, :]
+    return idx, C[None] + Xi[None, :, rows] @ (change @ X[None])
 
 
 def _reference(Ar: np.ndarray, region):

@@ -511,7 +511,7 @@ class ReducedEvaluator(MatrixEvaluator):
 
     def tracks(self) -> bool:
         """Whether :meth:`eigenvalues` uses :mod:`modelgen.fe.continuation` (see :attr:`continuation`)."""
-        return self.continuation and self.fast and not self.system.coupled
+        return self.continuation and self.fast
 
     def _neighbours(self, P: np.ndarray) -> np.ndarray:
         """An order of the sets ``P`` that keeps neighbours (in the coefficients of K and D)
@@ -520,7 +520,7 @@ class ReducedEvaluator(MatrixEvaluator):
 
         op = self.system.operating_point(P)
         c = self.system.coefficients(P, op)
-        key = np.nan_to_num(np.concatenate([c[self.slices[k]] for k in ("M", "K", "D")]))
+        key = np.nan_to_num(np.concatenate([c[self.slices[k]] for k in ("M", "K", "D")] + [P]))
         return order(key)
 
     def _chunk(self, P, region=None) -> list[np.ndarray]:
@@ -531,7 +531,9 @@ class ReducedEvaluator(MatrixEvaluator):
         ok = op.valid & ~singular
         out: list = [None] * P.shape[1]
         if ok.any() and region is not None and self.tracks():
-            for i, values in zip(np.flatnonzero(ok), self._tracked(A[ok], c[:, ok], region)):
+            tracked = self._tracked(A[ok], c[:, ok], region) if not self.system.coupled else \
+                self._tracked_rows(A[ok], np.concatenate([c[:, ok], P[:, ok]]), region)
+            for i, values in zip(np.flatnonzero(ok), tracked):
                 out[i] = values
         rest = np.flatnonzero(ok & np.array([v is None for v in out]))
         if rest.size:
@@ -572,6 +574,17 @@ class ReducedEvaluator(MatrixEvaluator):
             self._counts.append((0, stats["accepted"]))  # list.append: safe from the block threads
         self._counts.append((A.shape[0], 0))
         return out
+
+    def _tracked_rows(self, A: np.ndarray, key: np.ndarray, region) -> list:
+        """As :meth:`_tracked` for a model with law states or inputs, whose first-order
+        matrices are not affine in the coefficients: every row below the first d (the
+        structure's and the law's) is taken from the matrices themselves; ``key`` (k, N):
+        the coefficients and parameters that order the sets."""
+        from .continuation import region_eigenvalues
+
+        values, stats = region_eigenvalues(A, None, np.nan_to_num(key), slice(self.d, A.shape[1]), region)
+        self._counts.append((A.shape[0], stats["accepted"]))
+        return values
 
     def _eigvals(self, A: np.ndarray) -> np.ndarray:
         if self._kernel is not None:
