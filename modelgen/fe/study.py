@@ -319,6 +319,10 @@ class FEStability:
         seconds = time.perf_counter() - at
         self.report["reduced"]["seconds"]["sets"] = seconds
         self.report["reduced"]["seconds_per_set"] = seconds / n
+        self.report["reduced"]["continuation"] = {
+            **self.reduced.tracked,
+            "method": "the band's eigenvalues from a neighbouring set's eigenbasis, certified per set by Gershgorin "
+                      "discs of the rest (modelgen.fe.continuation); LAPACK for the sets not accepted"}
         return lam, exact, exact_tol
 
     def _without_failed(self, values: np.ndarray, verdicts: list, applications: np.ndarray) -> list:
@@ -363,6 +367,10 @@ class FEStability:
                                       "seconds": time.perf_counter() - started,
                                       "factorizations": int(sum(r.factorizations for r in results)),
                                       "solves": int(sum(r.solves for r in results))}
+        if any(r.method == "arnoldi" for r in results):
+            self.report["full_solves"]["search_bound"] = (
+                f"the shifts searched Re λ < {self.region[1]:g} only: an eigenvalue farther right that no trusted disc "
+                f"reaches is not found, so a stable or marginal verdict holds for Re λ < {self.region[1]:g}")
         return [r.eigenvalues for r in results], [r.tolerances for r in results]
 
     def _reduced_tolerance(self) -> float:
