@@ -9,7 +9,8 @@ realistic rig artefacts, default sensor noise, the model-error process on):
   answer: the coefficient's rate ``mu' ~ mu + T_p + mu*r`` (the law's terms);
 * ``stribeck``: ``models/stribeck.toml --scatter 0.1`` on the ``stops`` schedule (stop
   brakings from 1-8 m/s to a tenth of it, which traverse the speeds of the fall); right
-  answer: ``mu ~ 1 + exp(-(v_r/v_s))`` (the shipped law's form, exponent 1);
+  answer: ``mu ~ 1 + exp(-(v_r/v_c))`` (the shipped law's form, exponent 1; ``v_c`` the
+  library's characteristic speed, ``v_r`` the model's speed input);
 * ``ratestate``: ``models/ratestate.toml --scatter 0.1`` on the ``velocity_steps`` schedule
   (theta carried over between applications and healed in the pauses); right answer:
   ``mu ~ 1 + log(v_r) + log(theta)`` with the ageing law;
@@ -42,6 +43,7 @@ re-running discovery. Usage (from the repository root)::
 from __future__ import annotations
 
 import argparse
+import functools
 import itertools
 import os
 import pickle
@@ -79,6 +81,15 @@ def _law_path(spec) -> str:
     return str(Path(modelgen.__file__).parent / "models" / name) if where == "models" else str(HERE / "laws" / name)
 
 
+@functools.cache
+def speed_name() -> str:
+    """The name of the discovering model's speed input (the coefficient library's terms use it)."""
+    from modelgen import load_model
+    from modelgen.identify.discovery import _speed_input, prepare_discovery
+
+    return _speed_input(prepare_discovery(load_model(MODEL).law).prepared)
+
+
 def right_answer(truth: str) -> tuple[str, list | None]:
     """(kind, terms) of the truth's structure as discovery reports it."""
     from modelgen import load_model
@@ -93,7 +104,7 @@ def right_answer(truth: str) -> tuple[str, list | None]:
     from modelgen.symbolic.derive import friction_law
 
     law, _ = friction_law(_spec.read_law(_law_path(TRUTHS[truth])))
-    return "coefficient", cl.expected_terms(law, "v_r")
+    return "coefficient", cl.expected_terms(law, speed_name())
 
 
 def one(task) -> dict:
@@ -139,10 +150,10 @@ def outcome(record: dict, thresholds: dict, n_bootstrap: int = 0) -> tuple[tuple
     if len(scans) < 5:
         return ("outside", None), [], float("nan")
     st = cl.select(scans, thresholds["sign_agreement"], TOLERANCE, thresholds["max_unexplained"], n_bootstrap,
-                   max_spread=thresholds["max_spread"])
+                   speed=speed_name(), max_spread=thresholds["max_spread"])
     own = []
     for s in scans:
-        terms, _ = cl.own_selection(s, TOLERANCE, thresholds["max_unexplained"])
+        terms, _ = cl.own_selection(s, TOLERANCE, thresholds["max_unexplained"], speed_name())
         own.append(("coefficient", terms) if terms is not None else ("outside", None))
     return (("coefficient", list(st.terms)) if st.found else ("outside", None)), own, st.frequency
 

@@ -31,10 +31,10 @@ def _procedure(tmp_path, law: Path, schedule: str, n: int, seed: int = 3, durati
 
 
 def test_shipped_laws_in_the_coefficient_library():
-    assert cl.expected_terms(load_model("hoffmann_stribeck").law) == ["1", "exp(-(v_r/v_s))"]
-    assert cl.expected_terms(load_model("hoffmann_ratestate").law) == ["1", "log(v_r)", "log(theta)"]
-    assert cl.expected_terms(load_model("hoffmann_coulomb").law) == ["1"]
-    assert cl.expected_terms(load_model("hoffmann_ostermeyer").law) is None      # a rate law of mu
+    assert cl.expected_terms(load_model("hoffmann_stribeck").law, "v_r") == ["1", "exp(-(v_r/v_c))"]
+    assert cl.expected_terms(load_model("hoffmann_ratestate").law, "v_r") == ["1", "log(v_r)", "log(theta)"]
+    assert cl.expected_terms(load_model("hoffmann_coulomb").law, "v_r") == ["1"]
+    assert cl.expected_terms(load_model("hoffmann_ostermeyer").law, "v_r") is None      # a rate law of mu
 
 
 def test_control_law_is_outside_both_libraries():
@@ -42,7 +42,7 @@ def test_control_law_is_outside_both_libraries():
     from modelgen.symbolic.spec import read_law
 
     law, _ = friction_law(read_law(CONTROL))
-    assert cl.expected_terms(law) is None
+    assert cl.expected_terms(law, "v_r") is None
 
 
 def test_ageing_state_is_the_exact_solution():
@@ -69,29 +69,30 @@ def test_ageing_state_is_the_exact_solution():
 
 
 def test_stribeck_exponent_is_told_apart():
-    """A clean record of a Stribeck fall with exponent 2 selects the exponent-2 term at its v_s,
-    not the shipped exponent 1: the scanned family decides, not the name."""
+    """A clean record of a Stribeck fall with exponent 2 selects the exponent-2 term at its
+    characteristic speed, not the shipped exponent 1: the scanned family decides, not the name
+    (the speed is the library's placeholder ``v`` when the caller does not name it)."""
     rng = np.random.default_rng(0)
     t = np.arange(0, 30, 0.01)
     v = 1.0 - 0.9 * t / 30
     mu = 0.38 + 0.12 * np.exp(-(v / 0.5) ** 2) + 0.0025 * rng.standard_normal(t.size)
     sc = cl.scan(1, t, v, mu)
     terms, value = cl.own_selection(sc)
-    assert terms == ["1", "exp(-(v_r/v_s)**2)"]
+    assert terms == ["1", "exp(-(v/v_c)**2)"]
     assert abs(value / 0.5 - 1) < 0.06
     st = cl.select([cl.scan(i, t, v, 0.38 + 0.12 * np.exp(-(v / 0.5) ** 2) + 0.0025 * rng.standard_normal(t.size))
                     for i in range(6)], n_bootstrap=10)
-    assert st.terms == ["1", "exp(-(v_r/v_s)**2)"] and st.unexplained < 0.05 and st.frequency == 1.0
+    assert st.terms == ["1", "exp(-(v/v_c)**2)"] and st.unexplained < 0.05 and st.frequency == 1.0
 
 
 def test_stribeck_truth_is_discovered(tmp_path):
     procedure = _procedure(tmp_path, MODELS / "stribeck.toml", "stops", 12, duration=20.0)
     found = discover_procedure(procedure, load_model("hoffmann_stribeck").law)
-    assert found.discovered() == ("coefficient", ["1", "exp(-(v_r/v_s))"])
+    assert found.discovered() == ("coefficient", ["1", "exp(-(v_r/v_c))"])
     assert found.law_matches is True
     st = found.coefficient
-    assert st.parameter[0] == "v_s" and abs(st.parameter[1] / 0.5 - 1) < 0.25      # truth 0.5 m/s, scatter 10 %
-    assert st.coefficients["exp(-(v_r/v_s))"] > 0 and st.unexplained < 0.05
+    assert st.parameter[0] == cl.SPEED_SCALE == "v_c" and abs(st.parameter[1] / 0.5 - 1) < 0.25     # truth 0.5 m/s
+    assert st.coefficients["exp(-(v_r/v_c))"] > 0 and st.unexplained < 0.05
     assert "exp(-(v_r/0." in st.law()
     assert all(d.status == "ok" and d.law_in_pool for d in found.applications)
     few = discover_procedure(list(procedure.applications())[:3], load_model("hoffmann_stribeck").law)
@@ -104,7 +105,7 @@ def test_ratestate_truth_is_discovered(tmp_path):
     assert found.discovered() == ("coefficient", ["1", "log(v_r)", "log(theta)"])
     assert found.law_matches is True
     st = found.coefficient
-    assert st.parameter[0] == "D_c" and abs(st.parameter[1] / 0.5 - 1) < 0.3       # truth 0.5 m
+    assert st.parameter[0] == cl.SLIP_SCALE == "L_c" and abs(st.parameter[1] / 0.5 - 1) < 0.3       # truth 0.5 m
     # a ~ 0.012, b ~ 0.018 (scatter 10 %), theta in seconds
     assert 0.008 < st.coefficients["log(v_r)"] < 0.016 and 0.012 < st.coefficients["log(theta)"] < 0.024
     assert sum(bool(d.law_matches) for d in found.applications) >= 7
@@ -147,7 +148,7 @@ def test_fit_discover_reports_the_law(tmp_path, capsys):
     with open(tmp_path / "out" / "discovery_coefficient.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == len(cl.SUPPORTS)
-    assert [r["terms"] for r in rows if r["chosen"] == "True"] == ["1 + exp(-(v_r/v_s))"]
+    assert [r["terms"] for r in rows if r["chosen"] == "True"] == ["1 + exp(-(v_r/v_c))"]
     with open(tmp_path / "out" / "discovery.csv") as fh:
         apps = list(csv.DictReader(fh))
     assert all(r["status"] == "ok" and r["coefficient_in_pool"] == "True" for r in apps)

@@ -134,6 +134,6 @@ def test_a_stribeck_truth_is_outside_the_rate_library_and_found_as_a_law_of_the_
     assert found.found("mu") is None and found.matches_law is None
     assert "outside the library" in found.notes["mu"]
     assert not any(d.matches_law for d in found.applications)
-    assert found.discovered() == ("coefficient", ["1", "exp(-(v_r/v_s))"])
+    assert found.discovered() == ("coefficient", ["1", "exp(-(v_r/v_c))"])
     assert found.law_matches is False                         # not the model's (Ostermeyer) law
     assert abs(found.coefficient.parameter[1] / 0.5 - 1) < 0.25

@@ -14,12 +14,17 @@ is regressed on the raw coefficient (decimated to at most :data:`MAX_ROWS` rows)
 candidate terms, ``v`` the (smoothed) sliding speed:
 
 * ``1`` (always in: the friction level), ``v`` (viscous), ``log(v)`` (direct effect);
-* ``exp(-(v/v_s)^k)`` for k = 0.5, 1, 2 (a Stribeck fall), ``v_s`` scanned on
-  :data:`V_S_GRID`;
-* ``log(theta)`` with theta the ageing state ``theta' = 1 - v theta / D_c`` integrated
-  exactly over the record (held speed per sample), ``D_c`` scanned on :data:`D_C_GRID`
-  and the state's start ``theta(0) = q D_c / v(0)`` profiled per application over
-  :data:`Q_GRID` (an application starts wherever the previous one and the pause left it).
+* ``exp(-(v/v_c)^k)`` for k = 0.5, 1, 2 (a Stribeck fall), the characteristic speed
+  ``v_c`` scanned on :data:`N_V_C` points;
+* ``log(theta)`` with theta the ageing state ``theta' = 1 - v theta / L_c`` integrated
+  exactly over the record (held speed per sample), the characteristic slip distance
+  ``L_c`` scanned on :data:`N_L_C` points and the state's start ``theta(0) = q L_c / v(0)``
+  profiled per application over :data:`Q_GRID` (an application starts wherever the
+  previous one and the pause left it).
+
+The names are the library's own (:data:`SPEED_SCALE`, :data:`SLIP_SCALE`; ``v`` stands for
+the speed, named by the caller after the law's input): a law's own parameters are matched
+onto these terms by structure (:func:`expected_terms`), not by name.
 
 Supports: the constant plus at most two more terms, at most one of them scanned (16).
 For each support and grid value every application gives the contiguous-block hold-out
@@ -49,25 +54,31 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy as sp
 
-__all__ = ["CoefficientScan", "CoefficientStructure", "SUPPORTS", "TERMS", "expected_terms", "own_selection", "scan",
-           "select", "support_name"]
+__all__ = ["CoefficientScan", "CoefficientStructure", "SLIP_SCALE", "SPEED", "SPEED_SCALE", "SUPPORTS", "TERMS",
+           "expected_terms", "own_selection", "scan", "select", "support_name"]
 
 #: most rows of one application the output equation is regressed on (decimated evenly)
 MAX_ROWS = 800
-#: points of the Stribeck speed's grid per application: v_s from a fifth of the slowest to
-#: five times the fastest speed of the application (a factor ~1.1 per step for a decade of speed)
-N_V_S = 48
+#: the library's scanned parameters: the characteristic speed of a Stribeck fall and the
+#: characteristic slip distance of the ageing state
+SPEED_SCALE, SLIP_SCALE = "v_c", "L_c"
+#: the placeholder of the speed's name in the terms (callers pass the law's input's name)
+SPEED = "v"
+#: points of the characteristic speed's grid per application: v_c from a fifth of the slowest
+#: to five times the fastest speed of the application (a factor ~1.1 per step for a decade of speed)
+N_V_C = 48
 #: Stribeck exponents
 K_GRID = (0.5, 1.0, 2.0)
-#: points of the slip distance's grid per application: D_c from twice the largest slip of
-#: one sample (below it theta is at its steady state D_c/v and log(theta) is log(v)) to ten
+#: points of the slip distance's grid per application: L_c from twice the largest slip of
+#: one sample (below it theta is at its steady state L_c/v and log(theta) is log(v)) to ten
 #: times the application's slip
-N_D_C = 32
-#: start of the ageing state, theta(0) = q * D_c / v(0)
+N_L_C = 32
+#: start of the ageing state, theta(0) = q * L_c / v(0)
 Q_GRID = np.geomspace(1e-2, 1e2, 9)
 
 FIXED = ("1", "{v}", "log({v})")
-FAMILIES = ("exp(-({v}/v_s)**0.5)", "exp(-({v}/v_s))", "exp(-({v}/v_s)**2)", "log(theta)")
+FAMILIES = tuple(f.replace("{scale}", SPEED_SCALE) for f in
+                 ("exp(-({v}/{scale})**0.5)", "exp(-({v}/{scale}))", "exp(-({v}/{scale})**2)")) + ("log(theta)",)
 TERMS = FIXED + FAMILIES
 
 
@@ -87,7 +98,7 @@ def _supports():
 SUPPORTS = _supports()
 
 
-def support_name(support, speed: str = "v_r") -> list[str]:
+def support_name(support, speed: str = SPEED) -> list[str]:
     """The support's term names with the speed's own name."""
     fixed, family = support
     names = [FIXED[i] for i in fixed] + ([FAMILIES[family]] if family is not None else [])
@@ -95,7 +106,7 @@ def support_name(support, speed: str = "v_r") -> list[str]:
 
 
 def _family_parameter(family: int) -> str:
-    return "D_c" if FAMILIES[family] == "log(theta)" else "v_s"
+    return SLIP_SCALE if FAMILIES[family] == "log(theta)" else SPEED_SCALE
 
 
 def _complexity(support) -> float:
@@ -112,7 +123,7 @@ class CoefficientScan:
     """One application, per support (index into :data:`SUPPORTS`), at the scanned value of
     least hold-out error: ``error`` (hold-out mean square over the noise variance),
     ``coef`` (list of coefficient arrays, data units), ``unexplained`` (share), ``value``
-    (the scanned v_s or D_c, NaN without a scanned term), ``q`` (theta(0) v(0) / D_c, NaN
+    (the scanned v_c or L_c, NaN without a scanned term), ``q`` (theta(0) v(0) / L_c, NaN
     without the state); ``sigma`` the noise level, ``n`` rows used, ``variation`` the
     speed's std / rms."""
 
@@ -128,10 +139,10 @@ class CoefficientScan:
 
 
 def _ageing_log_theta(slip: np.ndarray, dt: np.ndarray, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(log P, S)`` per D_c of ``grid`` at the samples of ``slip`` (cumulative sliding
+    """``(log P, S)`` per L_c of ``grid`` at the samples of ``slip`` (cumulative sliding
     distance) with steps ``dt``: theta(t_n) = theta0 exp(-S_n) + exp(log P_n), the exact
-    solution of theta' = 1 - v theta / D_c with the speed constant over each step."""
-    x = np.diff(slip)[None, :] / grid[:, None]                          # (m, n-1) slip per step / D_c
+    solution of theta' = 1 - v theta / L_c with the speed constant over each step."""
+    x = np.diff(slip)[None, :] / grid[:, None]                          # (m, n-1) slip per step / L_c
     S = np.concatenate([np.zeros((grid.size, 1)), np.cumsum(x, axis=1)], axis=1)
     with np.errstate(divide="ignore"):
         factor = np.where(x > 1e-12, -np.expm1(-x) / np.maximum(x, 1e-300), 1.0 - 0.5 * x)
@@ -167,12 +178,12 @@ def scan(app_id: int, time: np.ndarray, speed: np.ndarray, mu: np.ndarray, n_blo
     rms = float(np.sqrt(np.mean(vr * vr))) if vr.size else 0.0
     variation = float(np.std(vr)) / rms if rms > 0 else 0.0
     X = np.column_stack([np.ones(rows.size), vr, np.log(vr)])
-    v_s = np.geomspace(0.2 * float(vr.min()), 5.0 * float(vr.max()), N_V_S)
+    v_c = np.geomspace(0.2 * float(vr.min()), 5.0 * float(vr.max()), N_V_C)
     dt = np.diff(time)
     dt = np.where(np.isfinite(dt) & (dt > 0), dt, 0.0)
     slip = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * dt)])
     step = float(np.max(np.diff(slip))) if dt.size else 0.0
-    d_c = np.geomspace(max(2.0 * step, 1e-4 * slip[-1], 1e-300), max(10.0 * slip[-1], 4.0 * step, 1e-300), N_D_C)
+    l_c = np.geomspace(max(2.0 * step, 1e-4 * slip[-1], 1e-300), max(10.0 * slip[-1], 4.0 * step, 1e-300), N_L_C)
     at = np.concatenate([[0], rows]) if rows.size and rows[0] != 0 else rows
     ageing = _Ageing(slip[at], np.maximum(np.diff(time[at]), 0.0), float(v[0]), at.size != rows.size)
     stribeck = [(lambda vals, k=k: _stribeck(vr, vals, k)) for k in K_GRID]
@@ -195,9 +206,9 @@ def scan(app_id: int, time: np.ndarray, speed: np.ndarray, mu: np.ndarray, n_blo
             coef.append(c[0])
             continue
         if FAMILIES[family] == "log(theta)":
-            (e, c, u), value[s], qs[s] = ageing.profile(lambda Z, f=fixed: fit(f, Z), d_c)
+            (e, c, u), value[s], qs[s] = ageing.profile(lambda Z, f=fixed: fit(f, Z), l_c)
         else:
-            (e, c, u), value[s] = _profile_1d(lambda vals, f=fixed, fam=family: fit(f, stribeck[fam](vals)), v_s)
+            (e, c, u), value[s] = _profile_1d(lambda vals, f=fixed, fam=family: fit(f, stribeck[fam](vals)), v_c)
         error[s], unexplained[s] = e, u
         coef.append(c)
     return CoefficientScan(int(app_id), error, coef, unexplained, value, qs, sigma, int(rows.size), variation)
@@ -207,9 +218,9 @@ def scan(app_id: int, time: np.ndarray, speed: np.ndarray, mu: np.ndarray, n_blo
 REFINE_ROUNDS, REFINE_POINTS = 2, 9
 
 
-def _stribeck(v: np.ndarray, v_s: np.ndarray, k: float) -> np.ndarray:
+def _stribeck(v: np.ndarray, v_c: np.ndarray, k: float) -> np.ndarray:
     with np.errstate(over="ignore", under="ignore"):
-        return np.exp(-(v[None, :] / np.asarray(v_s)[:, None]) ** k)
+        return np.exp(-(v[None, :] / np.asarray(v_c)[:, None]) ** k)
 
 
 def _bracket(grid: np.ndarray, i: int) -> tuple[float, float]:
@@ -232,32 +243,32 @@ def _profile_1d(fit, grid: np.ndarray):
 
 
 class _Ageing:
-    """The ageing state's log(theta) at the used rows for any (D_c, q) (theta(0) = q D_c / v(0))."""
+    """The ageing state's log(theta) at the used rows for any (L_c, q) (theta(0) = q L_c / v(0))."""
 
     def __init__(self, slip, dt, v0: float, drop_first: bool):
         self.slip, self.dt, self.v0, self.drop = slip, dt, v0, drop_first
         self._grid = None
 
-    def columns(self, d_c: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """(len(d_c) * len(q), rows), D_c-major."""
-        log_p, S = _ageing_log_theta(self.slip, self.dt, np.asarray(d_c, dtype=np.float64))
+    def columns(self, l_c: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """(len(l_c) * len(q), rows), L_c-major."""
+        log_p, S = _ageing_log_theta(self.slip, self.dt, np.asarray(l_c, dtype=np.float64))
         if self.drop:
             log_p, S = log_p[:, 1:], S[:, 1:]
-        theta0 = np.log(np.asarray(q)[None, :] * np.asarray(d_c)[:, None] / self.v0)
+        theta0 = np.log(np.asarray(q)[None, :] * np.asarray(l_c)[:, None] / self.v0)
         return np.logaddexp(theta0[:, :, None] - S[:, None, :], log_p[:, None, :]).reshape(-1, S.shape[1])
 
-    def profile(self, fit, d_c: np.ndarray):
-        """Least residual over the grid of (D_c, q), then D_c, q and D_c refined in turn:
-        ((hold-out error, coefficients, unexplained share), D_c, q)."""
+    def profile(self, fit, l_c: np.ndarray):
+        """Least residual over the grid of (L_c, q), then L_c, q and L_c refined in turn:
+        ((hold-out error, coefficients, unexplained share), L_c, q)."""
         if self._grid is None:                        # the grid's columns are shared by the supports
-            self._grid = self.columns(d_c, Q_GRID)
+            self._grid = self.columns(l_c, Q_GRID)
         e, c, u, rss = fit(self._grid)
         i = int(np.argmin(rss))
-        best = (rss[i], (e[i], c[i], u[i]), float(d_c[i // Q_GRID.size]), float(Q_GRID[i % Q_GRID.size]))
-        d_lo, d_hi = _bracket(d_c, i // Q_GRID.size)
+        best = (rss[i], (e[i], c[i], u[i]), float(l_c[i // Q_GRID.size]), float(Q_GRID[i % Q_GRID.size]))
+        d_lo, d_hi = _bracket(l_c, i // Q_GRID.size)
         q_lo, q_hi = _bracket(Q_GRID, i % Q_GRID.size)
-        for what in ("d_c", "q", "d_c"):
-            if what == "d_c":
+        for what in ("l_c", "q", "l_c"):
+            if what == "l_c":
                 grid = np.geomspace(d_lo, d_hi, REFINE_POINTS)
                 e, c, u, rss = fit(self.columns(grid, np.array([best[3]])))
             else:
@@ -265,9 +276,9 @@ class _Ageing:
                 e, c, u, rss = fit(self.columns(np.array([best[2]]), grid))
             j = int(np.argmin(rss))
             if rss[j] <= best[0]:
-                best = (rss[j], (e[j], c[j], u[j]), float(grid[j]) if what == "d_c" else best[2],
+                best = (rss[j], (e[j], c[j], u[j]), float(grid[j]) if what == "l_c" else best[2],
                         float(grid[j]) if what == "q" else best[3])
-            if what == "d_c":
+            if what == "l_c":
                 d_lo, d_hi = _bracket(grid, j)
             else:
                 q_lo, q_hi = _bracket(grid, j)
@@ -330,7 +341,7 @@ class CoefficientStructure:
     ``support``: index into :data:`SUPPORTS` or None (outside the library); ``terms``:
     names (None outside; ``best_terms`` then names the best candidate); ``parameter``:
     (name, median over the pool, lower and upper quartile) of the scanned parameter
-    (``v_s`` or ``D_c``; profiled per application) or None; ``score``: pooled mean log
+    (``v_c`` or ``L_c``; profiled per application) or None; ``score``: pooled mean log
     hold-out error over noise; ``sign_agreement`` per non-constant term; ``unexplained``:
     median unexplained share; ``n_applications``; ``frequency``: share of bootstrap
     resamples of the applications giving the same verdict and structure; ``candidates``:
@@ -357,7 +368,7 @@ class CoefficientStructure:
     def found(self) -> bool:
         return self.support is not None
 
-    def law(self, speed: str = "v_r") -> str:
+    def law(self, speed: str = SPEED) -> str:
         """The structure as a law the user can read, with the scanned value."""
         if self.support is None:
             return "outside the library"
@@ -365,8 +376,8 @@ class CoefficientStructure:
         for name in self.terms:
             c = self.coefficients.get(name, math.nan)
             text = name
-            if self.parameter is not None and "v_s" in name:
-                text = name.replace("v_s", f"{self.parameter[1]:.3g}")
+            if self.parameter is not None and f"/{SPEED_SCALE})" in name:
+                text = name.replace(f"/{SPEED_SCALE})", f"/{self.parameter[1]:.3g})")
             elif self.parameter is not None and name == "log(theta)":
                 text = f"log(theta) [theta' = 1 - {speed}*theta/{self.parameter[1]:.3g}]"
             parts.append(f"{c:.4g}" if name == "1" else f"{c:.4g}*{text}")
@@ -418,7 +429,7 @@ def _spread(values: np.ndarray, w: np.ndarray) -> float:
 
 
 def select(scans, sign_agreement: float = 0.9, tolerance: float = 0.1, max_unexplained: float = 0.2,
-           n_bootstrap: int = 50, seed: int = 0, speed: str = "v_r", max_spread: float = 2.0) -> CoefficientStructure:
+           n_bootstrap: int = 50, seed: int = 0, speed: str = SPEED, max_spread: float = 2.0) -> CoefficientStructure:
     """The pooled structure of a list of :class:`CoefficientScan` (module doc)."""
     complexity = np.array([_complexity(s) for s in SUPPORTS])
     n = len(scans)
@@ -496,7 +507,7 @@ def _weighted_median(x, w):
     return x[order][np.searchsorted(cw, 0.5 * cw[-1])]
 
 
-def own_selection(sc: CoefficientScan, tolerance: float = 0.1, max_unexplained: float = 0.2, speed: str = "v_r"):
+def own_selection(sc: CoefficientScan, tolerance: float = 0.1, max_unexplained: float = 0.2, speed: str = SPEED):
     """(terms or None, scanned value or NaN) of one application's own selection: the size
     rule on its own scores, no sign rule; None when it leaves more than ``max_unexplained``."""
     return _own(sc, np.array([_complexity(s) for s in SUPPORTS]), tolerance, max_unexplained, speed)
@@ -509,9 +520,11 @@ def _own(sc: CoefficientScan, complexity, tolerance, max_unexplained, speed):
     return support_name(SUPPORTS[chosen], speed), float(sc.value[chosen])
 
 
-def expected_terms(law, speed: str = "v_r") -> list[str] | None:
-    """The law's coefficient as terms of this library (names as :func:`support_name`), or
-    None when the coefficient is a state (a rate law) or has a term the library lacks."""
+def expected_terms(law, speed: str) -> list[str] | None:
+    """The law's coefficient as terms of this library (names as :func:`support_name`, the
+    speed the law's input ``speed``), or None when the coefficient is a state (a rate law) or
+    has a term the library lacks. Matched by structure: the law's own names of the
+    characteristic speed or slip distance do not matter."""
     expr = law.coefficient
     state_names = {s.name for s in law.states}
     if expr.is_Symbol and expr.name in state_names:
