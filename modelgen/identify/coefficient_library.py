@@ -436,60 +436,104 @@ def select(scans, sign_agreement: float = 0.9, tolerance: float = 0.1, max_unexp
     per_app = {sc.application: _own(sc, complexity, tolerance, max_unexplained, speed) for sc in scans}
     if n == 0:
         return CoefficientStructure(None, None, None, math.nan, {}, math.nan, 0, reason="no application to pool")
-    E = np.log(np.array([sc.error for sc in scans]))
-    U = np.array([sc.unexplained for sc in scans])
-    signs = [np.array([sc.coef[s][1:] > 0 for sc in scans], dtype=np.float64).reshape(n, -1)
-             for s in range(len(SUPPORTS))]
-    V = np.array([sc.value for sc in scans])
+    pool = _Pool(scans, complexity, sign_agreement, tolerance, max_unexplained, max_spread)
     ones = np.ones(n)
-    F, agree = _pooled(E, signs, V, ones, max_spread)
-    chosen = _choose(F, agree, complexity, sign_agreement, tolerance)
-    verdict = _verdict(U, chosen, ones, max_unexplained)
-    freq = math.nan
-    if n_bootstrap:
-        same = 0
-        rngs = [np.random.default_rng([seed, sc.application & 0xFFFFFFFF]) for sc in scans]
-        W = np.array([r.poisson(1.0, n_bootstrap) for r in rngs], dtype=np.float64).T    # (B, apps)
-        for w in W:
-            if w.sum() == 0:
-                continue
-            cb = _choose(*_pooled(E, signs, V, w, max_spread), complexity, sign_agreement, tolerance)
-            vb = _verdict(U, cb, w, max_unexplained)
-            same += (vb[0] == verdict[0]) and (not verdict[0] or cb == chosen)
-        freq = same / n_bootstrap
-    candidates = []
-    for s, sup in enumerate(SUPPORTS):
-        values = np.array([sc.value[s] for sc in scans])
-        candidates.append({"terms": " + ".join(support_name(sup, speed)),
-                           "scanned": _family_parameter(sup[1]) if sup[1] is not None else "",
-                           "scanned_median": float(np.median(values)) if sup[1] is not None else math.nan,
-                           "scanned_spread": _spread(V[:, s], ones) if sup[1] is not None else math.nan,
-                           "score": float(F[s]), "sign_agreement": float(max(agree[s], 0.0)),
-                           "unexplained": float(np.median(U[:, s])), "admissible": bool(agree[s] >= sign_agreement),
-                           "chosen": s == chosen})
+    F, agree = pool.pooled(ones)
+    chosen = pool.choose(F, agree)
+    verdict = pool.verdict(chosen, ones)
+    freq = pool.frequency(chosen, verdict, n_bootstrap, seed)
+    candidates = _candidates(pool, F, agree, chosen, speed)
     if chosen is None:
         return CoefficientStructure(None, None, None, math.nan, {}, math.nan, n, freq, candidates,
                                     f"no support has coefficients of one sign in >= {sign_agreement:.0%} of the "
                                     f"{n} applications and a scanned parameter that agrees across them (quartile "
                                     f"ratio <= {max_spread:g})", per_application=per_app)
+    structure = _structure(pool, chosen, float(F[chosen]), verdict[1], freq, candidates, speed)
+    structure.per_application = per_app
+    if not verdict[0]:
+        _refuse(structure, max_unexplained)
+    return structure
+
+
+class _Pool:
+    """The scans of a pool as arrays (log errors ``E``, unexplained shares ``U``, coefficient
+    signs ``signs`` per support, scanned values ``V``) and the selection rules on them."""
+
+    def __init__(self, scans, complexity, sign_agreement, tolerance, max_unexplained, max_spread):
+        n = len(scans)
+        self.scans, self.complexity = scans, complexity
+        self.sign_agreement, self.tolerance = sign_agreement, tolerance
+        self.max_unexplained, self.max_spread = max_unexplained, max_spread
+        self.E = np.log(np.array([sc.error for sc in scans]))
+        self.U = np.array([sc.unexplained for sc in scans])
+        self.signs = [np.array([sc.coef[s][1:] > 0 for sc in scans], dtype=np.float64).reshape(n, -1)
+                      for s in range(len(SUPPORTS))]
+        self.V = np.array([sc.value for sc in scans])
+
+    def pooled(self, w):
+        return _pooled(self.E, self.signs, self.V, w, self.max_spread)
+
+    def choose(self, F, agree):
+        return _choose(F, agree, self.complexity, self.sign_agreement, self.tolerance)
+
+    def verdict(self, chosen, w):
+        return _verdict(self.U, chosen, w, self.max_unexplained)
+
+    def frequency(self, chosen, verdict, n_bootstrap: int, seed: int) -> float:
+        """Share of ``n_bootstrap`` Poisson resamples of the applications giving the same
+        verdict (and, when adequate, the same support); NaN without resamples."""
+        if not n_bootstrap:
+            return math.nan
+        same = 0
+        rngs = [np.random.default_rng([seed, sc.application & 0xFFFFFFFF]) for sc in self.scans]
+        W = np.array([r.poisson(1.0, n_bootstrap) for r in rngs], dtype=np.float64).T    # (B, apps)
+        for w in W:
+            if w.sum() == 0:
+                continue
+            cb = self.choose(*self.pooled(w))
+            vb = self.verdict(cb, w)
+            same += (vb[0] == verdict[0]) and (not verdict[0] or cb == chosen)
+        return same / n_bootstrap
+
+
+def _candidates(pool: _Pool, F, agree, chosen, speed: str) -> list[dict]:
+    """One row per support: its terms, scanned parameter, pooled score and rules."""
+    ones = np.ones(len(pool.scans))
+    rows = []
+    for s, sup in enumerate(SUPPORTS):
+        scanned = sup[1] is not None
+        rows.append({"terms": " + ".join(support_name(sup, speed)),
+                     "scanned": _family_parameter(sup[1]) if scanned else "",
+                     "scanned_median": float(np.median(pool.V[:, s])) if scanned else math.nan,
+                     "scanned_spread": _spread(pool.V[:, s], ones) if scanned else math.nan,
+                     "score": float(F[s]), "sign_agreement": float(max(agree[s], 0.0)),
+                     "unexplained": float(np.median(pool.U[:, s])),
+                     "admissible": bool(agree[s] >= pool.sign_agreement), "chosen": s == chosen})
+    return rows
+
+
+def _structure(pool: _Pool, chosen: int, score: float, unexplained: float, freq: float, candidates,
+               speed: str) -> CoefficientStructure:
+    """The :class:`CoefficientStructure` of the chosen support over the pool."""
     sup = SUPPORTS[chosen]
     names = support_name(sup, speed)
     parameter = None
     if sup[1] is not None:
-        values = np.array([sc.value[chosen] for sc in scans])
-        parameter = (_family_parameter(sup[1]), *(float(x) for x in np.percentile(values, [50, 25, 75])))
-    mean = np.mean([sc.coef[chosen] for sc in scans], axis=0)
-    agreement = {t: float(max(np.mean(signs[chosen][:, i]), 1.0 - np.mean(signs[chosen][:, i])))
-                 for i, t in enumerate(names[1:])}
-    structure = CoefficientStructure(chosen, names, parameter, float(F[chosen]), agreement, verdict[1], n, freq,
-                                     candidates, coefficients=dict(zip(names, (float(x) for x in mean))),
-                                     per_application=per_app)
-    if not verdict[0]:
-        structure.reason = (f"the best candidate, mu ~ {' + '.join(names)}, leaves {verdict[1]:.0%} of the "
-                            f"coefficient's variation beyond noise unexplained (median over {n} applications; "
-                            f"accepted <= {max_unexplained:.0%})")
-        structure.support, structure.terms, structure.best_terms = None, None, names
-    return structure
+        parameter = (_family_parameter(sup[1]), *(float(x) for x in np.percentile(pool.V[:, chosen], [50, 25, 75])))
+    mean = np.mean([sc.coef[chosen] for sc in pool.scans], axis=0)
+    positive = np.mean(pool.signs[chosen], axis=0)
+    agreement = {t: float(max(positive[i], 1.0 - positive[i])) for i, t in enumerate(names[1:])}
+    return CoefficientStructure(chosen, names, parameter, score, agreement, unexplained, len(pool.scans), freq,
+                                candidates, coefficients=dict(zip(names, (float(x) for x in mean))))
+
+
+def _refuse(structure: CoefficientStructure, max_unexplained: float) -> None:
+    """Mark an inadequate best candidate as outside the library, naming it."""
+    names = structure.terms
+    structure.reason = (f"the best candidate, mu ~ {' + '.join(names)}, leaves {structure.unexplained:.0%} of the "
+                        f"coefficient's variation beyond noise unexplained (median over {structure.n_applications} "
+                        f"applications; accepted <= {max_unexplained:.0%})")
+    structure.support, structure.terms, structure.best_terms = None, None, names
 
 
 def _verdict(U, chosen, w, max_unexplained):

@@ -628,42 +628,67 @@ def _coefficient_pass(result: ProcedureDiscovery, setup: DiscoverySetup, apps, o
     """The coefficient library (module :mod:`.coefficient_library`) when the coefficient's
     rate has no pooled structure that is a law of it (:meth:`ProcedureDiscovery.rate_law`):
     scan every application, pool, and write the verdict into ``result`` and its applications."""
+    speed = _coefficient_setup(result, setup)
+    if not settings.coefficient_library or speed is None or result.rate_law() is not None:
+        return
     prepared = setup.prepared
-    law = prepared.law
-    coefficient = law.coefficient
-    result.coefficient_state = coefficient.name if coefficient.is_Symbol and coefficient.name in \
-        prepared.states else None
+    task = (prepared.column(speed), prepared.coefficient_column, opts.tau_inputs)
+    scans = _note_failures(result, _coefficient_scans(task, apps, settings.n_blocks, executor, chunk_size))
+    pool = _coefficient_pool(scans, settings)
+    structure = _coefficients.select(pool, settings.sign_agreement, settings.tolerance, settings.max_unexplained,
+                                     settings.n_bootstrap, settings.seed, speed, settings.max_spread)
+    if len(pool) < settings.min_pool:
+        _not_pooled(structure, len(pool), settings)
+    _record_coefficient(result, scans, {sc.application for sc in pool}, structure, settings, speed)
+
+
+def _coefficient_setup(result: ProcedureDiscovery, setup: DiscoverySetup) -> str | None:
+    """Write the coefficient's state, the rate library's exponents, the speed's name and the
+    law's terms in the coefficient library into ``result``; return the speed's name (or None)."""
+    prepared = setup.prepared
+    coefficient = prepared.law.coefficient
+    is_state = coefficient.is_Symbol and coefficient.name in prepared.states
+    result.coefficient_state = coefficient.name if is_state else None
     result._exponents = [r.exponents for r in setup.library.rates]
     speed = _speed_input(prepared)
     result.speed = speed or ""
     if speed is not None:
-        result.coefficient_expected = _coefficients.expected_terms(law, speed)
-    if not settings.coefficient_library or speed is None or result.rate_law() is not None:
-        return
-    task = (prepared.column(speed), prepared.coefficient_column, opts.tau_inputs)
-    if executor is None:
-        scans = [x for app in apps for x in _coefficient_chunk(task + ([app], settings.n_blocks))]
-    else:
-        from ..runtime.executor import chunks
+        result.coefficient_expected = _coefficients.expected_terms(prepared.law, speed)
+    return speed
 
-        scans = [x for part in executor.map(_coefficient_chunk, [task + (part, settings.n_blocks)
-                                                                 for part in chunks(apps, chunk_size)])
-                 for x in part]
+
+def _coefficient_scans(task, apps, n_blocks: int, executor, chunk_size: int) -> list:
+    """:func:`_coefficient_chunk` over every application (in chunks on ``executor`` if given)."""
+    if executor is None:
+        return [x for app in apps for x in _coefficient_chunk(task + ([app], n_blocks))]
+    from ..runtime.executor import chunks
+
+    parts = executor.map(_coefficient_chunk, [task + (part, n_blocks) for part in chunks(apps, chunk_size)])
+    return [x for part in parts for x in part]
+
+
+def _note_failures(result: ProcedureDiscovery, scans) -> list:
+    """Add each failed scan's message to its application's reason; return the scans."""
     for failed in (x for x in scans if isinstance(x, tuple)):
         d = next((d for d in result.applications if d.application == failed[0]), None)
         if d is not None:
             d.reason = "; ".join(r for r in (d.reason, failed[1]) if r)
-    scans = [sc for sc in scans if sc is not None and not isinstance(sc, tuple)]
-    pool = [] if settings.pool == "none" else \
-        [sc for sc in scans if settings.pool == "all" or sc.variation >= settings.min_variation]
-    structure = _coefficients.select(pool, settings.sign_agreement, settings.tolerance, settings.max_unexplained,
-                                     settings.n_bootstrap, settings.seed, speed, settings.max_spread)
-    if len(pool) < settings.min_pool:
-        structure.support, structure.terms = None, None
-        structure.reason = ("pooling is off; per-application selections only" if settings.pool == "none" else
-                            f"{len(pool)} applications with varying speed (need >= {settings.min_pool}) for the "
-                            "coefficient library; per-application selections only")
-    _record_coefficient(result, scans, {sc.application for sc in pool}, structure, settings, speed)
+    return [sc for sc in scans if sc is not None and not isinstance(sc, tuple)]
+
+
+def _coefficient_pool(scans, settings: DiscoveryOptions) -> list:
+    """The scans pooled by ``settings.pool`` (none, all, or those whose speed varies)."""
+    if settings.pool == "none":
+        return []
+    return [sc for sc in scans if settings.pool == "all" or sc.variation >= settings.min_variation]
+
+
+def _not_pooled(structure, n_pool: int, settings: DiscoveryOptions) -> None:
+    """Too few applications to pool: no pooled verdict, per-application selections only."""
+    structure.support, structure.terms = None, None
+    structure.reason = ("pooling is off; per-application selections only" if settings.pool == "none" else
+                        f"{n_pool} applications with varying speed (need >= {settings.min_pool}) for the "
+                        "coefficient library; per-application selections only")
 
 
 def _record_coefficient(result: ProcedureDiscovery, scans, pooled_ids: set, structure, settings, speed) -> None:
