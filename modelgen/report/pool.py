@@ -23,6 +23,7 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from ..runtime.orphans import exit_with_parent
 from . import figcache
 
 
@@ -62,7 +63,9 @@ def _ready() -> bool:
 
 def _warm_worker() -> None:
     """The initializer of every figure worker: :func:`_ready`, whichever task the worker
-    takes first; a failure here only costs the first figure that time."""
+    takes first; a failure here only costs the first figure that time. The worker ends
+    with the process that started it (:func:`~modelgen.runtime.orphans.exit_with_parent`)."""
+    exit_with_parent()
     try:
         _ready()
     except Exception:  # the figure's own error then shows where it is drawn

@@ -21,6 +21,7 @@ from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 from ..errors import ExecutionError, UserError
+from .orphans import exit_with_parent
 
 
 def describe_failure(exc: BaseException) -> str:
@@ -98,7 +99,7 @@ class ProcessExecutor(Executor):
     def __init__(self, workers: int):
         self.workers = int(workers)
         self._pool = concurrent.futures.ProcessPoolExecutor(
-            max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"))
+            max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"), initializer=exit_with_parent)
 
     def warm(self, fn):
         """Start the worker processes now, each running ``fn()`` once (one task per worker: a
