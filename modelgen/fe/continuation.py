@@ -224,7 +224,13 @@ def _decouple(B: np.ndarray, nt: int, allowed: float, region):
     converged = np.zeros(n, dtype=bool)
     iterations = 0
     while iterations < MAX_ITERATIONS and not converged.all():
-        new = (-BUT - FUU @ Y + Y @ FTT + Y @ (BTU @ Y)) / G
+        # -B_UT - F_UU Y + Y (F_TT + B_TU Y): one product with Y on the left, in place
+        right = BTU @ Y
+        right += FTT
+        new = Y @ right
+        new -= FUU @ Y
+        new -= BUT
+        new /= G
         step = np.abs(new - Y).reshape(n, -1).max(axis=1)
         Y = new
         iterations += 1
