@@ -148,3 +148,22 @@ def test_a_band_with_far_more_eigenvalues_than_allowed_stops_early_with_the_coun
     r = cea.solve_region(wrong, D, K, region, cea.CEAOptions(max_eigenvalues=10 * many, dense_below=0,
                                                               max_shifts=6))
     assert r.factorizations > cea.PREDICT_AFTER and "eigenvalues (inertia" not in r.reason
+
+
+def test_the_small_blocks_eigenvalues_are_lapacks_and_a_double_diagonal_goes_to_lapack():
+    rng = np.random.default_rng(3)
+    k = 24
+    d = rng.uniform(-300, 50, k) + 1j * rng.uniform(-1000, 5000, k)
+    S = np.array([np.diag(d) + 0.5 * (rng.standard_normal((k, k)) + 1j * rng.standard_normal((k, k)))
+                  for _ in range(5)])
+    S[4, 1, 1] = S[4, 0, 0]  # two equal diagonal entries: no similarity step, LAPACK
+    S[4, 0, 1] = 3.0
+    got = continuation._small_eigenvalues(S)
+    for g, s in zip(got, S):
+        want = np.linalg.eigvals(s)
+        # each eigenvalue has LAPACK's within rounding (pairing by nearest)
+        err = np.abs(g[:, None] - want[None, :]).min(axis=1).max()
+        assert err <= 1e-12 * np.abs(want).max()
+        assert np.allclose(np.sort_complex(g), np.sort_complex(want), rtol=0, atol=1e-9)
+    assert np.array_equal(got[4], np.linalg.eigvals(S[4]))  # the double one is LAPACK's itself
+    assert np.abs(got[0] - np.diag(S[0])).max() > 1e-6  # the off-diagonal part did move them

@@ -22,8 +22,9 @@ Here, per group of neighbouring sets:
    (``F`` the off-diagonal parts; it converges at the rate of the perturbation over the
    spectral gap, a few iterations for neighbours). Then ``B_s`` is block triangular under
    the similarity ``[[I, 0], [Y, I]]``: the eigenvalues of ``T`` are exactly those of the
-   |T| x |T| matrix ``B_TT + B_TU Y``, and those of ``U`` are those of
-   ``W = B_UU - Y B_TU``.
+   |T| x |T| matrix ``B_TT + B_TU Y`` (nearly diagonal: its eigenvalues by a few
+   diagonalizing similarities, :func:`_small_eigenvalues`, LAPACK where they do not
+   converge), and those of ``U`` are those of ``W = B_UU - Y B_TU``.
 4. **Certificate.** By Gershgorin's theorem every eigenvalue of ``W`` lies in a disc
    ``|z - w_ii| <= sum_{j != i} |w_ij|``. A set is accepted only when every such disc lies
    outside the reported part of the plane (left of ``re_lo``, or beyond an Im bound): no
@@ -58,6 +59,8 @@ EIGENVALUE_TOL = 1e-13
 MAX_CONDITION = 1e8
 #: margin of the split, as a fraction of the region's width and height
 MARGIN = 0.25
+#: similarity steps for the small block's eigenvalues before LAPACK takes it
+SMALL_STEPS = 6
 DEBUG = None
 
 
@@ -245,4 +248,42 @@ def _decouple(B: np.ndarray, nt: int, allowed: float, region):
     ok &= converged
     if not ok.any():
         return ok, None, iterations
-    return ok, np.linalg.eigvals(BTT[ok] + BTU[ok] @ Y[ok]), iterations
+    return ok, _small_eigenvalues(BTT[ok] + BTU[ok] @ Y[ok]), iterations
+
+
+def _small_eigenvalues(S: np.ndarray) -> np.ndarray:
+    """Eigenvalues of the small blocks ``S`` (n, k, k), each nearly diagonal (the band's
+    reference eigenvalues plus the set's change): by similarities ``(I + Z)^{-1} S (I + Z)``
+    with ``Z_ij = s_ij / (s_jj - s_ii)`` (off-diagonal), which remove the off-diagonal part
+    to first order, so that it falls quadratically (3 steps on the examples). A block is
+    done when every off-diagonal entry is at most 2^-52 of its largest entry (the diagonal
+    is then its eigenvalues to rounding); a block that does not get there in
+    :data:`SMALL_STEPS` steps (close diagonal entries, a singular step) goes to LAPACK."""
+    n, k, _ = S.shape
+    out = np.empty((n, k), dtype=complex)
+    if not n:
+        return out
+    i = np.arange(k)
+    eye = np.eye(k)
+    scale = np.abs(S).reshape(n, -1).max(axis=1)
+    done = np.zeros(n, dtype=bool)
+    T = S
+    with np.errstate(all="ignore"):
+        for _ in range(SMALL_STEPS):
+            d = T[:, i, i]
+            Z = T / (d[:, None, :] - d[:, :, None])
+            Z[:, i, i] = 0
+            Z += eye
+            try:
+                T = np.linalg.solve(Z, T @ Z)
+            except np.linalg.LinAlgError:
+                break
+            off = np.abs(T)
+            off[:, i, i] = 0
+            done = off.reshape(n, -1).max(axis=1) <= 2.0 ** -52 * scale  # a NaN never passes
+            if done.all():
+                break
+    out[done] = T[done][:, i, i]
+    if not done.all():
+        out[~done] = np.linalg.eigvals(S[~done])
+    return out
