@@ -176,8 +176,16 @@ def _generic(A, r, candidates, rows, scale, X, Xi, C, group):
     """The group's sets and their ``B`` without affine terms: the ``group`` candidates next
     in the order, ``B = C + X^{-1} (D^{-1} (A_s - A_r) D)[rows] X`` (two products per set)."""
     idx = candidates[:group]
-    change = (A[idx][:, rows, :] - A[r][rows]) / scale[rows, None] * scale[None, :]
-    return idx, C[None] + Xi[None, :, rows] @ (change @ X[None])
+    n, m = idx.size, A.shape[1]
+    k = len(range(m)[rows])
+    # the group's rows side by side (k, n, m): the two products are then one each for the
+    # group; X's float64 view interleaves its real and imaginary parts column by column, so
+    # the real change times it, viewed as complex, is the change times X
+    change = A[idx, rows].transpose(1, 0, 2)
+    change = (change - A[r, rows][:, None, :]) / scale[rows, None, None] * scale[None, None, :]
+    right = (change.reshape(k * n, m) @ np.ascontiguousarray(X).view(np.float64)).view(complex)
+    left = np.ascontiguousarray(Xi[:, rows]) @ right.reshape(k, n * m)
+    return idx, np.add(left.reshape(m, n, m).transpose(1, 0, 2), C, out=np.empty((n, m, m), dtype=complex))
 
 
 def _reference(Ar: np.ndarray, region):
