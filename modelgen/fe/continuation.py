@@ -228,7 +228,8 @@ def _decouple(B: np.ndarray, nt: int, allowed: float, region):
     FTT[:, t, t] = 0
     FUU[:, u, u] = 0
     G = BUU[:, u, u][:, :, None] - BTT[:, t, t][:, None, :]
-    Y = -BUT / G
+    G = 1 / G  # the step multiplies by the reciprocal gaps
+    Y = -BUT * G
     # how far a change of Y moves the small block B_TT + B_TU Y (rounding of the similarity
     # is of the order of ``allowed`` too)
     reach = np.abs(BTU).sum(axis=2).max(axis=1)
@@ -241,7 +242,7 @@ def _decouple(B: np.ndarray, nt: int, allowed: float, region):
         new = Y @ right
         new -= FUU @ Y
         new -= BUT
-        new /= G
+        new *= G
         step = np.abs(new - Y).reshape(n, -1).max(axis=1)
         Y = new
         iterations += 1
