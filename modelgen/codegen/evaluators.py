@@ -173,29 +173,33 @@ class GeneratedEvaluator(Evaluator):
         """True when the batch loops run in compiled code."""
         return False
 
-    def _masked(self, params, compute, fill):
-        """``compute(p)`` on the parameter sets, with the sets that have a parameter problem
-        (:meth:`~modelgen.evaluator.Evaluator.parameter_problems`) evaluated at the defaults
-        and then overwritten by ``fill`` along the first (set) axis of every output."""
-        p = self.parameter_array(params)
-        bad = self.parameter_problems(p) != ""
-        if not bad.any():
-            return compute(p)
-        p = p.copy()
-        p[:, bad] = np.array([self.defaults[name] for name in self.parameter_names])[:, None]
-        out = compute(p)
-        for array in out.values() if isinstance(out, dict) else (out,):
-            array[bad] = fill
-        return out
-
-    def validity(self, params):
-        """``(valid bool (N,), reason str array (N,))``, reason "" where valid."""
+    def _checked(self, params):
+        """``(p, why)``: the parameter sets (n_parameters, N) with those that have a parameter
+        problem (:meth:`~modelgen.evaluator.Evaluator.parameter_problems`, ``why`` != "")
+        replaced by the defaults, so the generated code only sees sets it can evaluate."""
         p = self.parameter_array(params)
         why = self.parameter_problems(p)
         bad = why != ""
         if bad.any():
             p = p.copy()
             p[:, bad] = np.array([self.defaults[name] for name in self.parameter_names])[:, None]
+        return p, why
+
+    def _masked(self, params, compute, fill):
+        """``compute(p)`` on the :meth:`_checked` sets, the problem sets' outputs overwritten
+        by ``fill`` along the first (set) axis of every output."""
+        p, why = self._checked(params)
+        bad = why != ""
+        out = compute(p)
+        if bad.any():
+            for array in out.values() if isinstance(out, dict) else (out,):
+                array[bad] = fill
+        return out
+
+    def validity(self, params):
+        """``(valid bool (N,), reason str array (N,))``, reason "" where valid."""
+        p, why = self._checked(params)
+        bad = why != ""
         code = self._codes(p)
         table = np.array(("",) + self.reasons, dtype=object)
         reason = np.where(bad, why, table[code])
