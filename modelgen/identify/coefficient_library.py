@@ -421,11 +421,7 @@ def _spread(values: np.ndarray, w: np.ndarray) -> float:
     if not keep.any():
         return math.inf
     x, ww = values[keep], w[keep]
-    order = np.argsort(x)
-    cw = np.cumsum(ww[order]) / ww.sum()
-    lo = x[order][np.searchsorted(cw, 0.25)]
-    hi = x[order][min(np.searchsorted(cw, 0.75), x.size - 1)]
-    return float(hi / lo)
+    return float(_weighted_quantile(x, ww, 0.75) / _weighted_quantile(x, ww, 0.25))
 
 
 def select(scans, sign_agreement: float = 0.9, tolerance: float = 0.1, max_unexplained: float = 0.2,
@@ -541,14 +537,16 @@ def _verdict(U, chosen, w, max_unexplained):
     if chosen is None:
         return False, math.nan
     keep = w > 0
-    med = float(_weighted_median(U[keep, chosen], w[keep]))
+    med = float(_weighted_quantile(U[keep, chosen], w[keep], 0.5))
     return med <= max_unexplained, med
 
 
-def _weighted_median(x, w):
+def _weighted_quantile(x, w, q: float):
+    """The weighted ``q`` quantile of ``x`` (weights ``w``): the first sorted value whose
+    cumulative weight reaches ``q`` of the total."""
     order = np.argsort(x)
     cw = np.cumsum(w[order])
-    return x[order][np.searchsorted(cw, 0.5 * cw[-1])]
+    return x[order][min(int(np.searchsorted(cw, q * cw[-1])), x.size - 1)]
 
 
 def own_selection(sc: CoefficientScan, tolerance: float = 0.1, max_unexplained: float = 0.2, speed: str = SPEED):
