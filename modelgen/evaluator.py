@@ -46,12 +46,15 @@ class Evaluator(abc.ABC):
         all: a parameter that is not finite, or a friction-law parameter of the wrong sign
         for the law's declared admissible region. Object array (N,), "" where none."""
         why = np.full(p.shape[1], "", dtype=object)
+        finite = np.isfinite(p)
+        wrong = [p[row] < 0 if lower else p[row] > 0 for row, _, lower in self.law_signs]
+        if finite.all() and not any(w.any() for w in wrong):
+            return why                      # the usual case: no per-set strings to compare
         for row, name in enumerate(self.parameter_names):
-            why[(why == "") & ~np.isfinite(p[row])] = f"parameter {name} is not finite"
-        for row, name, lower in self.law_signs:
-            wrong = p[row] < 0 if lower else p[row] > 0
-            why[(why == "") & wrong] = (f"outside the friction law's admissible region "
-                                        f"({name} {'<' if lower else '>'} 0)")
+            why[(why == "") & ~finite[row]] = f"parameter {name} is not finite"
+        for (_, name, lower), bad in zip(self.law_signs, wrong):
+            why[(why == "") & bad] = (f"outside the friction law's admissible region "
+                                      f"({name} {'<' if lower else '>'} 0)")
         return why
 
     @abc.abstractmethod
