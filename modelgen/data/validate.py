@@ -97,6 +97,7 @@ class Preparation:
     resample: tuple | None = None      # (t0, h, m): irregular stamps resampled onto t0 + k h, k < m
     n_resampled: int = 0               # grid samples interpolated between two stamps
     absent: tuple = ()                 # signals the source does not hold (not checked, all NaN)
+    n_negative_velocity: int = 0       # analysed samples with a negative velocity: analysed as the speed |v|
 
     @property
     def n_rows_inserted(self) -> int:
@@ -180,6 +181,8 @@ def apply_preparation(arrays: dict, prep: Preparation) -> dict:
         out["time"] = np.where(np.isfinite(out["time"]), out["time"], grid)
     if prep.force_offset_applied_n:
         out["normal_force"] -= prep.force_offset_applied_n
+    if prep.n_negative_velocity:
+        out["velocity"] = np.abs(out["velocity"])
     for name in VALUES:
         values = out[name]
         values[np.isinf(values)] = np.nan
@@ -339,6 +342,28 @@ def _missing_mask(prep: Preparation, analysed: dict) -> np.ndarray:
     return missing
 
 
+#: the reader's note on an application whose velocity column holds negative values
+VELOCITY_SIGN_NOTE = ("velocity negative (a sliding direction): analysed as the sliding speed |velocity|, "
+                      "as the column is defined")
+
+
+def _velocity_sign(prep: Preparation, arrays: dict) -> None:
+    """The ``velocity`` column is the sliding speed: a negative value is the direction of
+    sliding (a rig run the other way, a reciprocating stroke), and the analysed phase takes
+    its magnitude. Counted (``n_negative_velocity``) and noted. Without it every law that
+    depends on the speed saw a negative one: the equation-error library of a law written
+    with ``abs(F_n*v_r)`` (derived with positive inputs) regressed on ``F_n*v_r < 0`` and
+    declared the Ostermeyer law unfit for its own data, and a Stribeck curve
+    ``exp(-v_r/v_s)`` was fitted `ok` on ``v_r < 0``, outside the law's ``v_r > 0``."""
+    if "velocity" in prep.absent:
+        return
+    v = np.asarray(arrays["velocity"][prep.start:prep.stop], dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        prep.n_negative_velocity = int(np.count_nonzero(v < 0))
+    if prep.n_negative_velocity:
+        prep.notes.append(VELOCITY_SIGN_NOTE)
+
+
 def prepare_application(arrays: dict, first_row: int, options: ReadOptions | None = None,
                         absent=()) -> Preparation:
     """Decide what of one application is analysed.
@@ -378,6 +403,7 @@ def prepare_application(arrays: dict, first_row: int, options: ReadOptions | Non
         prep.resample = (frame.t0, frame.h, frame.n_grid)
         prep.n_resampled = frame.n_interpolated
         prep.notes.append(_resample_note(frame, m))
+    _velocity_sign(prep, arrays)
     analysed = apply_preparation(arrays, prep)
     rows = _file_rows(prep, first_row, frame, time)
     problems = _missing_values(prep, analysed, rows, opts)
