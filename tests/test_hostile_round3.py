@@ -64,3 +64,21 @@ def test_a_signed_velocity_is_read_as_the_sliding_speed(stops, model):
         assert a.status == b.status
         for p, v in a.params.items():
             assert v == b.params[p] or (np.isnan(v) and np.isnan(b.params[p])), (p, v, b.params[p])
+
+
+def test_simulate_one_input_sample_gives_the_start_state(tmp_path, capsys):
+    """One input row is a trace of one sample: the start state (here the ageing law's steady
+    state theta = D_c/v_r), not an AttributeError from the integrator's empty segment."""
+    from modelgen.cli import main
+
+    inputs = tmp_path / "one.csv"
+    inputs.write_text("time,v_r\n0,1e-3\n")
+    out = tmp_path / "trace.csv"
+    assert main(["simulate", "ratestate.toml", "--inputs", str(inputs), "--out", str(out)]) == 0
+    assert "Traceback" not in capsys.readouterr().err
+    with open(out, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 1
+    theta, mu = float(rows[0]["theta"]), float(rows[0]["coefficient"])
+    assert theta == pytest.approx(0.5 / 1e-3, rel=1e-12)
+    assert mu == pytest.approx(0.4 + (0.012 - 0.018) * np.log(1e-3), rel=1e-12)

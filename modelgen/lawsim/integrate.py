@@ -46,6 +46,8 @@ def integrate(fns, time, U, p, x0, hold: str = _hold.DEFAULT, rtol: float = RTOL
     cuts = _hold.breakpoints(time, U, hold) if len(fns.inputs) else np.array([0, T - 1])
     p = list(p)
     for a, b in zip(cuts[:-1], cuts[1:]):
+        if b <= a:             # one sample: the states are the start states, nothing to integrate
+            continue
         ta, tb = time[a], time[b]
         ua = U[:, a].copy()
         slope = np.zeros_like(ua) if hold == "zoh" else (U[:, b] - U[:, a]) / (tb - ta)
