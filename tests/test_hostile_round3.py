@@ -82,3 +82,32 @@ def test_simulate_one_input_sample_gives_the_start_state(tmp_path, capsys):
     theta, mu = float(rows[0]["theta"]), float(rows[0]["coefficient"])
     assert theta == pytest.approx(0.5 / 1e-3, rel=1e-12)
     assert mu == pytest.approx(0.4 + (0.012 - 0.018) * np.log(1e-3), rel=1e-12)
+
+
+@pytest.mark.parametrize("separator", [";", "\t"])
+def test_simulate_reads_a_decimal_comma_inputs_file(tmp_path, capsys, separator):
+    """The inputs of ``modelgen simulate`` are "a CSV (comma, semicolon or tab)": a
+    semicolon or tab file from a German-locale spreadsheet (decimal commas, BOM, CRLF) gives
+    the trace of the same numbers written with decimal points; a later value with a decimal
+    point in such a file is one line naming its row."""
+    from modelgen.cli import main
+
+    t = np.arange(0.0, 30.0, 0.5)
+    v = np.where(t < 10.0, 1e-3, 1e-2)
+    plain = tmp_path / "plain.csv"
+    plain.write_text("time,v_r\n" + "".join(f"{a!r},{b!r}\n" for a, b in zip(t.tolist(), v.tolist())))
+    local = tmp_path / "local.csv"
+    local.write_text("\ufefftime" + separator + "velocity\r\n"
+                     + "".join(f"{a!r}{separator}{b!r}\r\n".replace(".", ",") for a, b in zip(t.tolist(), v.tolist())), encoding="utf-8")
+    traces = []
+    for path in (plain, local):
+        out = tmp_path / f"{path.stem}.out.csv"
+        assert main(["simulate", "ratestate.toml", "--inputs", str(path), "--out", str(out)]) == 0
+        with open(out, newline="") as fh:
+            traces.append([(float(r["theta"]), float(r["coefficient"])) for r in csv.DictReader(fh)])
+    assert len(traces[0]) == t.size and traces[0] == traces[1]
+    mixed = tmp_path / "mixed.csv"
+    mixed.write_text(f"time{separator}v_r\n0{separator}0,001\n1{separator}0.001\n")
+    assert main(["simulate", "ratestate.toml", "--inputs", str(mixed)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "row 2 holds '0.001'" in err[0] and "decimal comma" in err[0], err

@@ -5,6 +5,7 @@ See ``docs/model-files.md`` (section *Simulating a law on its own*) and ``modelg
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -37,10 +38,24 @@ class Inputs(dict):
     """Columns of an inputs table: name -> (n,) float64 array; ``source`` names the file."""
 
     source: str = "inputs"
+    decimal: str = "."
 
 
 def _delimiter(header: str) -> str:
     return max((",", ";", "\t"), key=lambda d: len(header.split(d)))
+
+
+_DECIMAL_COMMA = re.compile(r"^\s*\"?[-+]?\d+,\d+(?:[eE][-+]?\d+)?\"?\s*$")
+
+
+def _decimal(delimiter: str, first: str) -> str:
+    """``","`` when a semicolon- or tab-separated file writes its first data line with a
+    decimal comma (``0,41``) and no decimal point, as a spreadsheet in a German or French
+    locale does (the measurement reader's rule, docs/data.md); else ``"."``."""
+    fields = first.split(delimiter)
+    if delimiter != "," and any(_DECIMAL_COMMA.match(f) for f in fields) and not any("." in f for f in fields):
+        return ","
+    return "."
 
 
 def read_inputs(path) -> Inputs:
@@ -59,13 +74,18 @@ def read_inputs(path) -> Inputs:
         if suffix == ".csv":
             with path.open("r", encoding="utf-8-sig") as fh:
                 header = fh.readline()
-            table = pcsv.read_csv(path, parse_options=pcsv.ParseOptions(delimiter=_delimiter(header)))
+                first = next((line for line in fh if line.strip()), "")
+            delimiter = _delimiter(header)
+            decimal = _decimal(delimiter, first)
+            table = pcsv.read_csv(path, parse_options=pcsv.ParseOptions(delimiter=delimiter),
+                                  convert_options=pcsv.ConvertOptions(decimal_point=decimal))
         else:
             table = pq.read_table(path)
     except Exception as exc:   # noqa: BLE001 - any reader failure is one line naming the file
         raise UserError(f"not a readable {suffix.lstrip('.')} file ({str(exc).splitlines()[0][:200]})",
                         source=str(path)) from None
     out = Inputs()
+    out.decimal = decimal if suffix == ".csv" else "."
     for name in table.column_names:
         out[name] = table.column(name).to_numpy(zero_copy_only=False)
     out.source = str(path)
@@ -125,9 +145,17 @@ def _column(frame, name: str, candidates, source: str) -> np.ndarray:
             try:
                 values = np.asarray(frame[column], dtype=np.float64)
             except (TypeError, ValueError):
-                row = next((i for i, v in enumerate(frame[column]) if not _is_number(v)), 0)
+                comma = getattr(frame, "decimal", ".") == ","
+                def readable(v, comma=comma):
+                    if comma:
+                        return bool(_DECIMAL_COMMA.match(str(v))) or (_is_number(v) and "." not in str(v))
+                    return _is_number(v)
+
+                row = next((i for i, v in enumerate(frame[column]) if not readable(v)), 0)
+                hint = (" (the file is read with a decimal comma, as its first data line; a decimal point is "
+                        "not a number then)" if comma else "")
                 raise UserError(f"column {column!r} is not numeric: row {row + 1} holds "
-                                f"{str(frame[column][row])[:40]!r}", source=source) from None
+                                f"{str(frame[column][row])[:40]!r}{hint}", source=source) from None
             bad = np.flatnonzero(~np.isfinite(values))
             if bad.size:
                 raise UserError(f"column {column!r}: no value at row {int(bad[0]) + 1} ({bad.size} row(s) without a "
