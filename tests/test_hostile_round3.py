@@ -97,8 +97,8 @@ def test_simulate_reads_a_decimal_comma_inputs_file(tmp_path, capsys, separator)
     plain = tmp_path / "plain.csv"
     plain.write_text("time,v_r\n" + "".join(f"{a!r},{b!r}\n" for a, b in zip(t.tolist(), v.tolist())))
     local = tmp_path / "local.csv"
-    local.write_text("\ufefftime" + separator + "velocity\r\n"
-                     + "".join(f"{a!r}{separator}{b!r}\r\n".replace(".", ",") for a, b in zip(t.tolist(), v.tolist())), encoding="utf-8")
+    rows = "".join(f"{a!r}{separator}{b!r}\r\n".replace(".", ",") for a, b in zip(t.tolist(), v.tolist()))
+    local.write_text("\ufefftime" + separator + "velocity\r\n" + rows, encoding="utf-8")
     traces = []
     for path in (plain, local):
         out = tmp_path / f"{path.stem}.out.csv"
