@@ -111,3 +111,29 @@ def test_simulate_reads_a_decimal_comma_inputs_file(tmp_path, capsys, separator)
     assert main(["simulate", "ratestate.toml", "--inputs", str(mixed)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "row 2 holds '0.001'" in err[0] and "decimal comma" in err[0], err
+
+
+@pytest.mark.parametrize("old, new, key", [
+    ('coefficient = "mu"', 'coefficient = "COF"', "measured.coefficient"),     # a rig's channel name
+    ('inputs = ["v_r"]', 'inputs = ["v_r", "F_n"]', "measured.F_n"),           # an input left unmapped
+])
+@pytest.mark.parametrize("command", ["fit", "run"])
+def test_a_law_column_the_reader_does_not_have_is_one_line_before_any_fit(tmp_path, capsys, stops, old, new, key,
+                                                                        command):
+    """A law whose [measured] names a column the measurement reader does not have is refused
+    before any fit, naming the law file and the key (it failed every application on its own:
+    ``fit`` without the file, ``run`` as "worker failed ×N")."""
+    from modelgen import paths
+    from modelgen.cli import main
+
+    text = (paths.models_dir() / "ratestate.toml").read_text()
+    assert old in text
+    (tmp_path / "law.toml").write_text(text.replace(old, new, 1))
+    (tmp_path / "hoffmann.toml").write_bytes((paths.models_dir() / "hoffmann.toml").read_bytes())
+    model = tmp_path / "m.toml"
+    model.write_text('[model]\nname = "m"\nmechanics = "hoffmann.toml"\nfriction = "law.toml"\n')
+    flag = "--model" if command == "fit" else "--models"
+    code = main([command, "--data", str(stops[0]), flag, str(model), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and err and "Traceback" not in "\n".join(err)
+    assert "law.toml" in err[-1] and f"key {key!r}" in err[-1] and "worker failed" not in err[-1], err[-1]

@@ -123,13 +123,14 @@ def _fit(source, column_map, reading, model_obj, jobs, options, discover, discov
     the default); the CSV files are written into ``folder``; ``values`` ({parameter: value},
     ``--set``) replace the law's defaults. Progress (a bar on a terminal, log lines otherwise) unless ``quiet``."""
     from ..data import default_procedure, open_procedure
-    from ..identify.base import with_values
+    from ..identify.base import require_columns, with_values
     from ..identify.fit import FitOptions, fit_procedure, parameter_rows, prepare
 
     law = model_obj.symbolic.friction_law
+    prepared = with_values(prepare(law), values or {})
+    require_columns(prepared)
     procedure = (source if not isinstance(source, str | type(None)) else
                  open_procedure(source if source else default_procedure(), columns=column_map, options=reading))
-    prepared = with_values(prepare(law), values or {})
     procedure.require_usable()
     workers = opt.usable_cpus() if jobs == 0 else jobs
     from ..runtime.executor import Executor, ProcessExecutor

@@ -198,6 +198,40 @@ def prepare(law) -> PreparedLaw:
     )
 
 
+#: the columns of the measurement reader a law's ``[measured]`` may name (docs/data.md)
+MEASURED_COLUMNS = ("time", "mu", "temperature", "normal_force", "velocity")
+
+
+def require_columns(law) -> None:
+    """A one-line :class:`~modelgen.errors.UserError` naming the law file and its
+    ``[measured]`` key when a column the fit reads (an input's, a measured state's, the
+    coefficient's) is not one of the reader's signals (:data:`MEASURED_COLUMNS`): raised
+    before any fit, where each application's fit used to fail on its own with a message
+    naming neither (``modelgen run``: "worker failed" for every application)."""
+    from modelgen.errors import UserError
+    from modelgen.symbolic.spec import COEFFICIENT_KEY
+
+    law = prepare(law)
+    used = [(f"measured.{name}", name, law.column(name), f"input {name!r}") for name in law.inputs]
+    used += [(f"measured.{name}", name, column, f"measured state {name!r}") for name, column in law.outputs.items()
+             if name in law.states]
+    named = law.coefficient.isidentifier()
+    key = law.coefficient if named and COEFFICIENT_KEY not in law.measured else COEFFICIENT_KEY
+    used.append((f"measured.{key}", law.coefficient, law.coefficient_column,
+                 f"coefficient {law.coefficient!r}" if named else "coefficient of friction"))
+    readers = ", ".join(MEASURED_COLUMNS)
+    for key, name, column, what in used:
+        if column in MEASURED_COLUMNS:
+            continue
+        if key.split(".", 1)[1] in law.measured:
+            why = f"column {column!r} is not a column of the measurement reader ({readers}); the {what} is read from it"
+        else:
+            why = (f"the {what} has no column: [measured] does not map it, and {name!r} is not a "
+                   f"column of the measurement reader ({readers})")
+        raise UserError(f"key {key!r}: {why} (a file column of another name is mapped to a reader column "
+                        f"by --columns or a reading profile)", source=law.source or None)
+
+
 def with_values(law: PreparedLaw, values: dict, option: str = "--set") -> PreparedLaw:
     """``law`` with the defaults of some parameters replaced by ``values`` ({name: value}, in
     the law's units): the value a ``[fit] fixed`` parameter is held at (a reference speed at

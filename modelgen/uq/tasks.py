@@ -71,9 +71,12 @@ def prepared_law(workspace, model):
 
 
 def _prepare(model):
+    from ..identify.base import require_columns
     from ..identify.fit import prepare
 
-    return prepare(law_of(model))
+    prepared = prepare(law_of(model))
+    require_columns(prepared)
+    return prepared
 
 
 @functools.lru_cache(maxsize=16)
