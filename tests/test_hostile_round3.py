@@ -137,3 +137,22 @@ def test_a_law_column_the_reader_does_not_have_is_one_line_before_any_fit(tmp_pa
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and err and "Traceback" not in "\n".join(err)
     assert "law.toml" in err[-1] and f"key {key!r}" in err[-1] and "worker failed" not in err[-1], err[-1]
+
+
+def test_run_stops_on_a_law_file_error_raised_inside_the_fits(tmp_path, capsys, stops):
+    """A mistake of the law file found only when an application is fitted (``[fit] strategy
+    = "equation-error"`` for a law with an unmeasured state) stops ``modelgen run`` with the
+    law file's one line, exit 2, as ``modelgen fit`` does; it was a failed record "worker
+    failed" for every application."""
+    from modelgen import paths
+    from modelgen.cli import main
+
+    text = (paths.models_dir() / "ratestate.toml").read_text()
+    (tmp_path / "law.toml").write_text(text.replace("[fit]\n", '[fit]\nstrategy = "equation-error"\n', 1))
+    (tmp_path / "hoffmann.toml").write_bytes((paths.models_dir() / "hoffmann.toml").read_bytes())
+    model = tmp_path / "m.toml"
+    model.write_text('[model]\nname = "m"\nmechanics = "hoffmann.toml"\nfriction = "law.toml"\n')
+    code = main(["run", "--data", str(stops[0]), "--models", str(model), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and not (tmp_path / "out").exists()
+    assert "law.toml" in err[-1] and "key 'fit.strategy'" in err[-1] and "worker failed" not in err[-1], err[-1]

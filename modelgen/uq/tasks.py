@@ -151,9 +151,14 @@ def _finish(model: str, estimator, alphas) -> AppRecord:
 
 def failed_chunk(task: tuple, exc: BaseException) -> list[AppRecord]:
     """Records for a :func:`fit_chunk` task whose worker failed: every application of the
-    chunk, for every model, with the reason (the executor's ``on_error``)."""
+    chunk, for every model, with the reason (the executor's ``on_error``). A
+    :class:`~modelgen.errors.UserError` (the fits let a bad law file propagate) is raised
+    again: it is the input's fault, not the worker's."""
+    from ..errors import ExecutionError, UserError
     from ..runtime.executor import describe_failure
 
+    if isinstance(exc, UserError) and not isinstance(exc, ExecutionError):
+        raise exc       # a bad input (a law file, a column): one line and exit 2, not a failed record per application
     laws, apps, _, _ = task
     reason = f"worker failed: {describe_failure(exc)}"
     return [AppRecord(name, int(app.id), "failed", reason) for app in apps for name in laws]
