@@ -156,3 +156,31 @@ def test_run_stops_on_a_law_file_error_raised_inside_the_fits(tmp_path, capsys, 
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and not (tmp_path / "out").exists()
     assert "law.toml" in err[-1] and "key 'fit.strategy'" in err[-1] and "worker failed" not in err[-1], err[-1]
+
+
+def test_simulate_out_never_replaces_a_file_of_yours(tmp_path, capsys):
+    """``modelgen simulate --out`` wrote over any file, its own ``--inputs`` file included, and
+    an unwritable destination was a traceback. Now: the inputs file, a file that is not a
+    trace of this law and a destination that cannot be written are one line, exit 2, the file
+    untouched; an earlier trace (CSV of the same columns, Parquet with its settings) is
+    replaced."""
+    from modelgen.cli import main
+
+    inputs = tmp_path / "in.csv"
+    text = "time,v_r\n0,1e-3\n1,1e-3\n2,1e-2\n"
+    inputs.write_text(text)
+    mine = tmp_path / "notes.csv"
+    mine.write_text("my,own\n1,2\n")
+    base = ["simulate", "ratestate.toml", "--inputs", str(inputs), "--out"]
+    for target, needle in ((inputs, "is the inputs file"), (mine, "never overwrites"),
+                           (inputs / "x.csv", "cannot write")):
+        assert main(base + [str(target)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and needle in err[0] and "Traceback" not in err[0], err
+    assert inputs.read_text() == text and mine.read_text() == "my,own\n1,2\n"
+    for name in ("trace.csv", "trace.parquet"):
+        assert main(base + [str(tmp_path / name)]) == 0
+        assert main(base + [str(tmp_path / name), "--set", "a=0.01"]) == 0
+    with open(tmp_path / "trace.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["time"] for r in rows] == ["0.0", "1.0", "2.0"]

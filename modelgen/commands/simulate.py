@@ -44,6 +44,67 @@ def _numbers(pairs: dict[str, str], option: str) -> dict[str, float]:
     return out
 
 
+def _written_by_simulate(path, header: list[str] | None) -> bool:
+    """Whether the existing file ``path`` is a trace ``modelgen simulate`` wrote: a Parquet file
+    with its settings (metadata ``modelgen`` naming the law and the input hold), or a CSV file
+    whose header row is the one this simulation writes (time, inputs, states, coefficient,
+    definitions of the same law). ``header`` None: not known yet (judged after the run)."""
+    import json
+
+    if path.suffix.lower() in (".parquet", ".pq"):
+        try:
+            import pyarrow.parquet as pq
+
+            meta = json.loads((pq.read_schema(path).metadata or {}).get(b"modelgen", b"{}"))
+        except Exception:   # noqa: BLE001 - not a readable Parquet file: not ours
+            return False
+        return isinstance(meta, dict) and "law" in meta and "input_hold" in meta
+    if header is None:
+        return True
+    try:
+        with path.open("r", encoding="utf-8") as fh:
+            first = fh.readline().rstrip("\r\n")
+    except (OSError, UnicodeDecodeError):
+        return False
+    return first == ",".join(header)
+
+
+def _check_out(out, inputs, law, header: list[str] | None = None) -> None:
+    """``--out`` before the simulation (suffix, a folder, the inputs or law file itself, a file
+    that is not a trace) and again before writing (``header``: the CSV header to be written):
+    a file of yours is never replaced."""
+    from pathlib import Path
+
+    from ..errors import UserError
+
+    path = Path(out)
+    if path.suffix.lower() not in (".csv", ".parquet", ".pq"):
+        raise UserError(f"--out: unknown file type {path.suffix.lower()!r} (expected .csv, .parquet or .pq)",
+                        source=str(path))
+    if not path.exists():
+        import os
+
+        folder = path.parent.absolute()
+        while not folder.exists() and folder != folder.parent:
+            folder = folder.parent
+        if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+            raise UserError(f"--out: cannot write a file under {str(folder)!r} (not a writable folder)",
+                            source=str(path))
+        return
+    if not path.is_file():
+        raise UserError("--out: exists and is not a regular file; give a new file name", source=str(path))
+    for what, other in (("inputs", inputs), ("law", law)):
+        try:
+            same = Path(other).exists() and path.samefile(other)
+        except OSError:
+            same = False
+        if same:
+            raise UserError(f"--out: is the {what} file; give another file name", source=str(path))
+    if not _written_by_simulate(path, header):
+        raise UserError("--out: exists and is not a trace written by `modelgen simulate` of this law; modelgen "
+                        "never overwrites a file of yours, so give a new file name", source=str(path))
+
+
 @click.command("simulate")
 @click.argument("law", type=click.Path(dir_okay=False))
 @click.option("--inputs", "inputs", type=click.Path(dir_okay=False), required=True,
@@ -79,6 +140,8 @@ def command(law, inputs, out, settings, initial, input_hold, columns, rtol, atol
     from ..lawsim.api import simulate_law
 
     params = _numbers(_pairs(settings, "--set"), "--set")
+    if out is not None:
+        _check_out(out, inputs, law)
     start = _pairs(initial, "--initial-state")
     mapping = _pairs([columns] if columns else [], "--columns")
     result = simulate_law(law, inputs, params=params, initial_state=start, input_hold=input_hold,
@@ -88,7 +151,13 @@ def command(law, inputs, out, settings, initial, input_hold, columns, rtol, atol
     if out is None:
         click.echo(result.csv(), nl=False)
         return
-    result.write(out)
+    _check_out(out, inputs, law, header=result.names)
+    try:
+        result.write(out)
+    except OSError as exc:
+        from ..errors import UserError
+
+        raise UserError(f"--out: cannot write ({exc.strerror or exc})", source=str(out)) from None
     starts = ", ".join(f"{k} = {v:.6g} ({result.attrs['start_method'][k]})"
                        for k, v in result.attrs["initial_state"].items())
     click.echo(f"{out}: {len(result['time'])} samples of law {result.attrs['law']!r} "
