@@ -184,3 +184,39 @@ def test_simulate_out_never_replaces_a_file_of_yours(tmp_path, capsys):
     with open(tmp_path / "trace.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert [r["time"] for r in rows] == ["0.0", "1.0", "2.0"]
+
+
+def test_a_csv_time_column_of_iso_timestamps_is_read_as_seconds(tmp_path, capsys, stops):
+    """A logger that writes its clock (``2024-05-01T10:00:01.500``, with or without a zone)
+    instead of seconds: the time column is read as seconds since the file's first stamp,
+    the applications as in the file with seconds; a later value that is not a stamp is one
+    line naming the column."""
+    import datetime
+
+    from modelgen.cli import main
+
+    plain = stops[0]
+    with open(plain, newline="") as fh:
+        rows = list(csv.reader(fh))
+    start = datetime.datetime(2024, 5, 1, 10, 0, 0)
+    zone = datetime.timezone(datetime.timedelta(hours=2))
+    t0 = float(rows[1][0])
+    for name, tz in (("naive", None), ("zoned", zone)):
+        out = [rows[0]] + [[(start.replace(tzinfo=tz) + datetime.timedelta(seconds=float(r[0]))).isoformat()] + r[1:]
+                           for r in rows[1:]]
+        path = tmp_path / f"{name}.csv"
+        with open(path, "w", newline="") as fh:
+            csv.writer(fh).writerows(out)
+        a = list(open_procedure(plain).applications())
+        b = list(open_procedure(path).applications())
+        assert [x.id for x in a] == [x.id for x in b] and all(x.status == "ok" for x in b)
+        for x, y in zip(a, b):
+            assert np.allclose(y.time, x.time - t0, rtol=0, atol=1e-6)
+            assert np.array_equal(x.mu, y.mu, equal_nan=True)
+    bad = tmp_path / "bad.csv"
+    text = (tmp_path / "naive.csv").read_text().splitlines()
+    text[50] = "garbage" + text[50][text[50].index(","):]
+    bad.write_text("\n".join(text) + "\n")
+    assert main(["data", "info", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "'time'" in err[0] and "garbage" in err[0], err

@@ -573,12 +573,36 @@ def _csv_text_error(path: Path, layout: tuple, cols: list[str], exc: Exception) 
     return DataFileError(f"CSV conversion failed ({_brief(exc)})", source=str(path))
 
 
+#: an ISO 8601 date and time (``2024-05-01 10:00:01.5``, ``2024-05-01T10:00:01Z``,
+#: ``…+02:00``): a CSV time column written so is read as time stamps
+_ISO_STAMP = re.compile(r"^\s*\"?\d{4}-\d{2}-\d{2}[T ]\d{2}:\d{2}(:\d{2}(\.\d+)?)?(Z|[+-]\d{2}:?\d{2})?\"?\s*$")
+_ZONE = re.compile(r"(Z|[+-]\d{2}:?\d{2})\"?\s*$")
+
+
+def _stamp_type(lines: list[str], layout: tuple, column: str):
+    """The Arrow timestamp type of the CSV time column when its first data value is an ISO
+    8601 date and time (UTC when it names a zone), else None (the column is seconds)."""
+    import pyarrow as pa
+
+    delimiter, _, units = layout
+    header = [f.strip().strip('"') for f in (lines[0] if lines else "").split(delimiter)]
+    data = [line for line in lines[1:] if line.strip()][1 if units is not None else 0:]
+    if column not in header or not data:
+        return None
+    fields = data[0].split(delimiter)
+    value = fields[header.index(column)] if header.index(column) < len(fields) else ""
+    if not _ISO_STAMP.match(value):
+        return None
+    return pa.timestamp("ns", tz="UTC") if _ZONE.search(value.strip()) else pa.timestamp("ns")
+
+
 def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
     import pyarrow as pa
 
     head = _csv_head(path)
     _check_csv_text(path, head)
-    layout = _csv_layout(_head_lines(head))
+    lines = _head_lines(head)
+    layout = _csv_layout(lines)
     try:
         header = _csv_reader(path, layout, None, None).schema.names
     except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
@@ -589,15 +613,24 @@ def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
     cols = [mapping[n] for n in COLUMNS]
     types = {c: pa.float64() for c in cols}
     types[mapping["application"]] = pa.string()
+    stamps = _stamp_type(lines, layout, mapping["time"])
+    readers = {name: _numeric for name in SIGNALS}
+    if stamps is not None:
+        types[mapping["time"]] = stamps
+        readers["time"] = _Seconds()
     n_rows = 0
     try:
         reader = _csv_reader(path, layout, cols, types)
         for batch in reader:
             n_rows += batch.num_rows
-            out = {name: _numeric(batch.column(cols.index(mapping[name]))) for name in SIGNALS}
+            out = {name: readers[name](batch.column(cols.index(mapping[name]))) for name in SIGNALS}
             out["application"] = batch.column(cols.index(mapping["application"]))
             yield out
     except pa.ArrowInvalid as exc:
+        if "conversion error" in str(exc) and stamps is not None and "timestamp" in str(exc):
+            raise DataFileError(f"column {mapping['time']!r} holds ISO 8601 time stamps (as its first data line), "
+                                f"but a later value is not one, or names a zone where the first does not "
+                                f"({_brief(exc)})", source=str(path)) from None
         if "conversion error" in str(exc):
             raise _csv_text_error(path, layout, cols, exc) from None
         raise DataFileError(f"not a readable CSV file ({_brief(exc)})", source=str(path)) from None
