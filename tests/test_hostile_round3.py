@@ -220,3 +220,19 @@ def test_a_csv_time_column_of_iso_timestamps_is_read_as_seconds(tmp_path, capsys
     assert main(["data", "info", str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "'time'" in err[0] and "garbage" in err[0], err
+
+
+def test_a_profile_export_with_clock_times_names_the_column_and_line(tmp_path, capsys):
+    """A rig export read through a reading profile whose time column holds clock times was
+    "no data rows under the header"; it is now the column, the line and the value."""
+    from modelgen.cli import main
+
+    export = tmp_path / "run.csv"
+    lines = ["Rig: XY", "Zeit;Reibwert;Kraft"] + [f"01.05.2024 10:00:{k:02d},5;0,4;100" for k in range(30)]
+    export.write_text("\n".join(lines) + "\n")
+    profile = tmp_path / "rig.toml"
+    profile.write_text('[file]\nseparator = ";"\ndecimal = ","\n[columns]\ntime = { column = "Zeit" }\n'
+                       'mu = { column = "Reibwert" }\nnormal_force = { column = "Kraft" }\n')
+    assert main(["data", "info", "--profile", str(profile), str(export)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "'Zeit'" in err[0] and "line 3" in err[0] and "01.05.2024" in err[0], err

@@ -209,7 +209,14 @@ def _block(lines, i, header, index, sep, decimal, units_row, path):
             i += 1
             continue
         fields = _split(line, sep)
-        if not _is_data(fields, width, decimal, index[next(iter(index))]):
+        probe = index[next(iter(index))]
+        if not _is_data(fields, width, decimal, probe):
+            if not rows and len(fields) == len(header) and fields[probe].strip():
+                # the first row under the header has the header's shape but its time is no number
+                # (a clock time, a date): say so, where "no data rows" would hide it
+                raise DataFileError(f"column {next(iter(index))!r} (time) is not numeric: line {i + 1} holds "
+                                    f"{fields[probe][:40]!r}; a reading profile reads time as a number in its "
+                                    f"unit (s, ms, ...)", source=str(path))
             break
         rows.append(fields)
         numbers.append(i + 1)
