@@ -236,3 +236,34 @@ def test_a_profile_export_with_clock_times_names_the_column_and_line(tmp_path, c
     assert main(["data", "info", "--profile", str(profile), str(export)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "'Zeit'" in err[0] and "line 3" in err[0] and "01.05.2024" in err[0], err
+
+
+def _tiny_fe(folder, k_scale: float):
+    """A 3-DOF matrix model (unit masses, stiffness ``k_scale`` x 1e4 N/m, a circulatory term
+    mu*KR) with the shipped Coulomb law and a region of 0 ... 1000 rad/s."""
+    folder.mkdir(parents=True, exist_ok=True)
+    K = np.array([[4e4, -1e4, 0], [-1e4, 5e4, -1e4], [0, -1e4, 3e4]]) * k_scale
+    np.save(folder / "M.npy", np.eye(3))
+    np.save(folder / "K.npy", K)
+    np.save(folder / "KR.npy", np.array([[0, 5e3, 0], [-5e3, 0, 0], [0, 0, 0]]))
+    np.save(folder / "D.npy", 2.0 * np.eye(3))
+    (folder / "mech.toml").write_text(
+        '[mechanics]\nname = "tiny"\ntitle = "tiny"\nkind = "matrices"\n\n[parameters]\n'
+        'c = { default = 1.0, unit = "-", description = "damping scale" }\n\n[friction]\ncoefficient = "mu"\n\n'
+        '[matrices]\nM1 = "M.npy"\nK1 = "K.npy"\nKR = "KR.npy"\nD1 = "D.npy"\n\n'
+        '[assembly]\nM = "M1"\nD = "c*D1"\nK = "K1 + mu*KR"\n\n[analysis]\nregion = [-50.0, 1000.0, 0.0, 1000.0]\n')
+    (folder / "tiny.toml").write_text('[model]\nname = "tiny"\nmechanics = "mech.toml"\nfriction = "coulomb.toml"\n')
+    return folder / "tiny.toml"
+
+
+def test_fe_study_in_other_units_is_not_determined_in_words(tmp_path, capsys, stops):
+    """Stiffness in N/mm read as N/m puts every mode above the region: the study stops with
+    one line saying stability is not determined and why (it asked "is the region empty?");
+    no output is written."""
+    from modelgen.cli import main
+
+    wrong = _tiny_fe(tmp_path / "wrong", 1e6)
+    assert main(["run", "--data", str(stops[0]), "--models", str(wrong), "--out", str(tmp_path / "o1"),
+                 "--fe-map", "0", "--fe-checks", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "not determined" in err[-1] and "units" in err[-1] and not (tmp_path / "o1").exists(), err[-1]

@@ -139,7 +139,9 @@ def pod(vectors: list[np.ndarray], tol: float = 1e-5, dimension: int | None = No
     vectors (n, m_i); ``weights`` (n,): the POD of ``x / weights`` and ``V = weights * U``
     (module doc), the modes likewise."""
     if not any(v.size for v in vectors):
-        raise UserError("the snapshot solves found no eigenvectors (is the region empty?)", source="snapshots")
+        raise UserError("the snapshot solves found no eigenvalue in the region, so the reduced model has no "
+                        "basis and stability is not determined: widen [analysis] region (a band without modes, "
+                        "or matrices in other units than the region's 1/s and rad/s)", source="snapshots")
     w = np.ones(vectors[0].shape[0]) if weights is None else np.asarray(weights, dtype=float)
     vectors = [v / w[:, None] for v in vectors]
     columns = [v / np.maximum(np.linalg.norm(v, axis=0), 1e-300) for v in vectors if v.size]
