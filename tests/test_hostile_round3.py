@@ -267,3 +267,17 @@ def test_fe_study_in_other_units_is_not_determined_in_words(tmp_path, capsys, st
                  "--fe-map", "0", "--fe-checks", "0"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert "not determined" in err[-1] and "units" in err[-1] and not (tmp_path / "o1").exists(), err[-1]
+
+
+def test_reason_kinds_keep_the_digits_of_parameter_names():
+    """The grouped reasons of the one-line "no usable application" said "delta, epsilon, TN
+    not determined" for T0: numbers become N, the digits of names do not."""
+    from modelgen.data.reasons import no_usable, reason_kind
+
+    assert reason_kind("delta, epsilon, T0 not determined by the data (standard error > 1 x value)") \
+        == "delta, epsilon, T0 not determined by the data"
+    assert reason_kind("mu_0, x2 not separable: ...") == "mu_0, x2 not separable"
+    assert reason_kind("gap of 2.01 s (sampling step 0.01 s)") == "gap of N s"
+    assert reason_kind("mu outside [0, 2]: 2.4 at row 3") == "mu outside [N, N]"
+    text = str(no_usable(2, ["T0 not determined by the data (x)", "T0 not determined by the data (y)"]))
+    assert "T0 not determined by the data ×2" in text, text

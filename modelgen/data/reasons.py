@@ -14,7 +14,8 @@ from collections.abc import Iterable
 
 from ..errors import DataFileError
 
-_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
+#: a number, not the digits of a name (``T0``, ``mu_0``, ``x2`` stay as they are)
+_NUMBER = re.compile(r"(?<![A-Za-z_\d.])[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 #: kinds shown in the one-line message
 SHOWN_KINDS = 3
 
