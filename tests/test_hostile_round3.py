@@ -281,3 +281,29 @@ def test_reason_kinds_keep_the_digits_of_parameter_names():
     assert reason_kind("mu outside [0, 2]: 2.4 at row 3") == "mu outside [N, N]"
     text = str(no_usable(2, ["T0 not determined by the data (x)", "T0 not determined by the data (y)"]))
     assert "T0 not determined by the data ×2" in text, text
+
+
+@pytest.mark.parametrize("name, column, refused", [
+    ("normal_force", "Fn [kN]", True), ("time", "Zeit (ms)", True), ("temperature", "T [K]", True),
+    ("mu", "COF (%)", True), ("velocity", "v [km/h]", True),
+    ("normal_force", "Fn [N]", False), ("temperature", "T_disc (°C)", False), ("mu", "mu [-]", False),
+    ("temperature", "T (disc)", False),            # a bracket that is not a unit is part of the name
+])
+def test_a_unit_in_a_mapped_column_name_is_checked(tmp_path, capsys, stops, name, column, refused):
+    """Lab exports put the unit in the column name; a mapped column named ``Fn [kN]`` was read
+    as newtons (1000 x off, no word). It is refused like a units row in other units; the
+    reader's own units pass and the values are read as they are."""
+    from modelgen.cli import main
+
+    with open(stops[0], newline="") as fh:
+        rows = list(csv.reader(fh))
+    rows[0][rows[0].index(name)] = column
+    path = tmp_path / "named.csv"
+    with open(path, "w", newline="") as fh:
+        csv.writer(fh).writerows(rows)
+    code = main(["data", "info", str(path), "--columns", f"{name}={column}"])
+    err = capsys.readouterr().err.strip().splitlines()
+    if refused:
+        assert code == 2 and len(err) == 1 and repr(column) in err[0] and "by its name" in err[0], err
+    else:
+        assert code == 0 and not err, err

@@ -263,15 +263,56 @@ def _check_unique(present: list[str], mapping: dict[str, str], path: Path) -> No
                                 f"rename or remove the duplicates", source=str(path))
 
 
+#: a unit at the end of a column name: ``Fn [kN]``, ``Zeit (ms)``
+_NAME_UNIT = re.compile(r"[\[(]\s*([^\[\]()]*?)\s*[\])]\s*$")
+
+
+def _check_name_units(mapping: dict[str, str], path: Path) -> None:
+    """A column whose name ends in a bracketed unit (``normal_force [kN]``, ``time (ms)``) is
+    refused when that unit is not the reader's, as a units row is (:func:`_check_units`); a
+    bracket that is not a unit pint reads (``T (disc)``) is part of the name."""
+    from . import units
+
+    for name in COLUMNS:
+        col = mapping[name]
+        found = _NAME_UNIT.search(col)
+        if name == "application" or not found or not found.group(1):
+            continue
+        unit = found.group(1)
+        if re.sub(r"\s", "", unit).lower() in {u.replace(" ", "") for u in CSV_UNITS[name]}:
+            continue
+        try:
+            units.parse(unit, "")
+        except UserError:
+            continue                     # not a unit: part of the column's name
+        if not units.same_unit(unit, units.TARGET_UNITS[name]):
+            raise DataFileError(f"column {col!r} is in {unit!r} by its name; the reader expects "
+                                f"{_UNIT_SHOWN[name]}: convert the column, or read the file through a reading "
+                                f"profile, which converts units (docs/data.md)", source=str(path))
+
+
 def _missing(mapping: dict[str, str], present: list[str], path: Path) -> None:
     _check_unique(present, mapping, path)
+    _check_name_units(mapping, path)
     for name in COLUMNS:
         col = mapping[name]
         if col not in present:
             mapped = f" (mapped to {name})" if col != name else ""
             shown = ", ".join(present[:12]) + (" ..." if len(present) > 12 else "")
-            raise DataFileError(f"missing column {col!r}{mapped}; columns present: {shown}",
+            near = _near_column(col, present)
+            hint = f" ('{near}' differs only in case, spaces or a unit: --columns {name}={near})" if near else ""
+            raise DataFileError(f"missing column {col!r}{mapped}; columns present: {shown}{hint}",
                                 source=str(path))
+
+
+def _near_column(column: str, present: list[str]) -> str | None:
+    """The one present column that is ``column`` but for case, spaces, underscores and a
+    bracketed unit (``TIME``, ``Normal Force``, ``time [s]``); None if none or several."""
+    def key(name: str) -> str:
+        return re.sub(r"[\s_\-]+", "", re.sub(r"\s*[\[(].*?[\])]\s*$", "", name)).lower()
+
+    found = [p for p in present if key(p) == key(column)]
+    return found[0] if len(found) == 1 else None
 
 
 #: a number written with a decimal comma (no decimal point, no thousands separator)
