@@ -307,3 +307,28 @@ def test_a_unit_in_a_mapped_column_name_is_checked(tmp_path, capsys, stops, name
         assert code == 2 and len(err) == 1 and repr(column) in err[0] and "by its name" in err[0], err
     else:
         assert code == 0 and not err, err
+
+
+@pytest.mark.parametrize("p, n", [(0.9, 6), (0.7, 12), (0.95, 19)])
+def test_the_sampling_interval_of_few_applications_covers_the_truth(p, n):
+    """With fewer applications than the sequence model needs, the headline interval was the
+    block bootstrap's alone: six applications all stable gave P(stable) 100 % with the
+    "95 %" interval 100 … 100 %; over independent sequences it held the true P(stable) in
+    50 % (p 0.9, n 6), 75 % (0.7, 12) and 67 % (0.95, 19) of them. The exact binomial
+    interval on the effective number of applications is its floor now: coverage >= 95 %."""
+    import warnings
+
+    from modelgen.uq import bootstrap, sampling
+
+    covered, seeds = 0, 200
+    for seed in range(seeds):
+        rng = np.random.default_rng(seed)
+        margins = np.where(rng.random(n) < p, -1.0, 1.0)        # max Re: stable with probability p
+        boot = bootstrap.bootstrap_p_stable({"nominal": margins}, seed=seed, n_boot=500)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            got = sampling.interval(margins, boot["nominal"], boot["_meta"], 0.95, seed=seed)
+        covered += got["lo"] <= p <= got["hi"]
+        if boot["nominal"]["estimate"] == 1.0:
+            assert got["from"] == "exact binomial" and got["lo"] <= (0.025 ** (1 / n)) + 1e-12
+    assert covered / seeds >= 0.95, covered / seeds

@@ -50,6 +50,31 @@ def se_by_block_length(margins, seed: int = 0) -> dict:
             "n_boot": CURVE_RESAMPLES}
 
 
+def binomial_interval(p_hat: float, n_eff: float, level: float) -> tuple[float, float]:
+    """Clopper–Pearson interval of a proportion ``p_hat`` observed on ``n_eff`` effective
+    independent applications (not necessarily an integer: the beta quantiles with
+    ``k = p_hat n_eff`` successes); (nan, nan) without applications."""
+    from scipy.stats import beta
+
+    if not (np.isfinite(p_hat) and np.isfinite(n_eff) and n_eff > 0):
+        return float("nan"), float("nan")
+    a = (1.0 - level) / 2.0
+    k = p_hat * n_eff
+    lo = 0.0 if k <= 0 else float(beta.ppf(a, k, n_eff - k + 1.0))
+    hi = 1.0 if k >= n_eff else float(beta.ppf(1.0 - a, k + 1.0, n_eff - k))
+    return lo, hi
+
+
+def _effective_n(margins, meta: dict, model) -> float:
+    """Effective independent applications: the sequence model's, else the count over the
+    bootstrap's block length (a block's applications move together)."""
+    if model.available and np.isfinite(model.n_eff) and model.n_eff > 0:
+        return float(min(model.n_eff, model.n))
+    n = float(np.isfinite(np.asarray(margins, dtype=np.float64)).sum())
+    b = meta.get("block_length", 1.0)
+    return n / b if np.isfinite(b) and b >= 1 else n
+
+
 def interval(margins, boot: dict, meta: dict, level: float, seed: int = 0, design=None) -> dict:
     """``results.MODEL.sampling``: the headline sampling interval of the nominal P(stable).
 
@@ -63,6 +88,14 @@ def interval(margins, boot: dict, meta: dict, level: float, seed: int = 0, desig
     use_model = bool(model.available and width_model > width_boot)
     chosen = ({"lo": model.lo, "hi": model.hi, "std": model.std} if use_model
               else {"lo": boot["lo"], "hi": boot["hi"], "std": boot["std"]})
+    n_eff = _effective_n(margins, meta, model)
+    b_lo, b_hi = binomial_interval(boot["estimate"], n_eff, level)
+    # the floor where resampling cannot show the uncertainty: no sequence model (fewer than
+    # its minimum of applications: a block bootstrap of a handful), or every application on
+    # one side (each resample agrees, the bootstrap interval has zero width)
+    degenerate = boot["estimate"] in (0.0, 1.0)
+    use_binomial = bool((not model.available or degenerate) and np.isfinite(b_hi - b_lo)
+                        and b_hi - b_lo > chosen["hi"] - chosen["lo"])
     if not model.available:
         why = f"block bootstrap only: no sequence model ({model.reason})"
     else:
@@ -80,8 +113,18 @@ def interval(margins, boot: dict, meta: dict, level: float, seed: int = 0, desig
             why += (f"; NOT DETERMINED: the sequence does not determine its own memory (the model's standard error "
                     f"lies between {100 * model.se_band[0]:.1f} and {100 * model.se_band[1]:.1f} pp, a factor "
                     f"{model.se_spread:.1f}), so the model's interval uses the upper value")
+    source = "sequence model" if use_model else "block bootstrap"
+    if use_binomial:
+        # a resample of few applications (or of a sequence that is all stable or all
+        # unstable) cannot show how little they say: the exact interval of the count is the floor
+        why = (f"the exact binomial (Clopper-Pearson) interval of {boot['estimate']:.3g} on {n_eff:.3g} effective "
+               f"applications is wider than the {source} ({100 * chosen['lo']:.1f} … {100 * chosen['hi']:.1f} %); "
+               + why)
+        z = 1.959963984540054
+        chosen = {"lo": b_lo, "hi": b_hi, "std": max(float(chosen["std"]), (b_hi - b_lo) / (2 * z))}
+        source = "exact binomial"
     return {"level": float(level), "estimate": boot["estimate"], **{k: float(v) for k, v in chosen.items()},
-            "from": "sequence model" if use_model else "block bootstrap", "why": why,
+            "from": source, "why": why, "binomial": {"lo": b_lo, "hi": b_hi, "n_eff": float(n_eff)},
             "determined": bool(model.available and model.determined),
             "bootstrap": {"lo": boot["lo"], "hi": boot["hi"], "std": boot["std"],
                           "method": meta["method"], "block_length": meta["block_length"]},
