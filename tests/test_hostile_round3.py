@@ -332,3 +332,28 @@ def test_the_sampling_interval_of_few_applications_covers_the_truth(p, n):
         if boot["nominal"]["estimate"] == 1.0:
             assert got["from"] == "exact binomial" and got["lo"] <= (0.025 ** (1 / n)) + 1e-12
     assert covered / seeds >= 0.95, covered / seeds
+
+
+def test_a_fit_that_fails_where_the_law_is_undefined_says_where(tmp_path, stops):
+    """Rate-and-state on records with a hold (v = 0, a slide-hold-slide test): every fit
+    failed with "the residual is not finite at the start"; the reason now names the samples
+    where the law (``log(v_r/v_0)``) is not defined, their number, time and input."""
+    from modelgen.cli import main
+
+    with open(stops[0], newline="") as fh:
+        rows = list(csv.reader(fh))
+    vel, app = rows[0].index("velocity"), rows[0].index("application")
+    ids = [r[app] for r in rows[1:]]
+    for i, r in enumerate(rows[1:]):
+        first, count = ids.index(r[app]), ids.count(r[app])
+        if count // 3 <= i - first < count // 2:
+            r[vel] = "0"
+    path = tmp_path / "holds.csv"
+    with open(path, "w", newline="") as fh:
+        csv.writer(fh).writerows(rows)
+    main(["fit", "--data", str(path), "--model", "hoffmann_ratestate", "--out", str(tmp_path / "fit")])
+    with open(tmp_path / "fit" / "parameters.csv", newline="") as fh:
+        fits = list(csv.DictReader(fh))
+    assert len(fits) == 4
+    for f in fits:
+        assert f["status"] == "failed" and "the law is not defined at" in f["reason"] and "v_r = 0" in f["reason"], f

@@ -134,7 +134,8 @@ class _LeastSquares(Estimator):
         self.diagnostics_.update({"gauss_newton_iterations": solution.iterations, "cost": solution.cost,
                                   "converged": solution.converged})
         if not np.isfinite(solution.cost):
-            self.status_, self.reason_ = "failed", f"least squares: {solution.message}"
+            self.status_, self.reason_ = "failed", f"least squares: {solution.message}" + _undefined_note(
+                law, self.signals_)
             return False
         k = len(free)
         J = self._covariance_jacobian(solution)
@@ -389,6 +390,36 @@ def block_means(x: np.ndarray, stride: int) -> tuple[np.ndarray, np.ndarray]:
     b = np.clip(centres + stride - half, 0, n)
     count = ccount[b] - ccount[a]
     return np.where(count > 0, (csum[b] - csum[a]) / np.maximum(count, 1), 0.0), count
+
+
+def _undefined_note(law, signals) -> str:
+    """Why a fit's residual is not finite, where it is the law itself: the samples at which
+    its coefficient or a rate is not finite at the measured inputs (parameters at their
+    defaults, states at 1), e.g. ``log(v_r/v_0)`` in a hold at ``v_r = 0``; "" if none."""
+    import sympy
+
+    fl = law.law
+    if fl is None or not law.inputs:
+        return ""
+    symbols = [*fl.inputs, *fl.params, *fl.states]
+    values = [signals.raw(law.column(name)) for name in law.inputs]
+    args = [*values, *[law.defaults.get(p.name, 1.0) for p in fl.params], *[1.0] * len(fl.states)]
+    present = np.all([np.isfinite(v) for v in values], axis=0)
+    bad = np.zeros(present.size, dtype=bool)
+    try:
+        for expr in [fl.coefficient, *list(fl.rates)]:
+            with np.errstate(all="ignore"):
+                out = np.asarray(sympy.lambdify(symbols, expr, modules="numpy")(*args), dtype=np.complex128)
+            bad |= np.broadcast_to(~np.isfinite(out) | (out.imag != 0), present.shape)
+    except Exception:   # noqa: BLE001 - a diagnosis only: no note rather than a second failure
+        return ""
+    where = np.flatnonzero(present & bad)
+    if not where.size:
+        return ""
+    k = int(where[0])
+    at = ", ".join(f"{name} = {v[k]:.6g}" for name, v in zip(law.inputs, values))
+    return (f"; the law is not defined at {where.size} of {present.size} samples, where its coefficient or a "
+            f"rate is not finite (first at t = {signals.time[k]:.6g} s: {at}; a hold or a reversal of the inputs?)")
 
 
 class OutputError(_LeastSquares):
