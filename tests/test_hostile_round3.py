@@ -357,3 +357,21 @@ def test_a_fit_that_fails_where_the_law_is_undefined_says_where(tmp_path, stops)
     assert len(fits) == 4
     for f in fits:
         assert f["status"] == "failed" and "the law is not defined at" in f["reason"] and "v_r = 0" in f["reason"], f
+
+
+def test_the_jacobian_factor_of_a_far_stepped_unsigned_parameter_is_quiet():
+    """An unsigned parameter stepped far (theta 800) made ``0 * exp(800)`` in dp/dtheta: a
+    RuntimeWarning printed two source lines into the console of ``modelgen fit``."""
+    import warnings
+
+    from modelgen.identify.least_squares import Transform
+
+    law = prepared_law(WORKSPACE, "hoffmann_ratestate")        # b has no declared sign
+    free = tuple(p for p in law.params if p not in law.fixed)
+    t = Transform(law, free, {p: law.defaults[p] for p in free})
+    theta = t.to_theta({p: law.defaults[p] for p in free})
+    theta[free.index("b")] = 800.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        factor = t.jacobian_factor(theta)
+    assert factor[free.index("b")] == 1.0 and np.all(np.isfinite(factor))

@@ -100,8 +100,9 @@ class Transform:
 
     def jacobian_factor(self, theta: np.ndarray) -> np.ndarray:
         """dp/dθ (k,) for the free parameters (1 for the :attr:`linear` columns)."""
+        logged = (self.signs != 0) & ~self.linear     # exp of those only: 0 * exp(large) is NaN (and warns)
         with np.errstate(over="ignore"):
-            return np.where((self.signs != 0) & ~self.linear, self.signs * np.exp(theta), 1.0)
+            return np.where(logged, self.signs * np.exp(np.where(logged, theta, 0.0)), 1.0)
 
     def stepped_out(self, theta: np.ndarray) -> np.ndarray:
         """(k,) bool: signed parameters whose |p| = exp(θ) is below :data:`STEPPED_OUT`."""
