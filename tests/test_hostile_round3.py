@@ -375,3 +375,30 @@ def test_the_jacobian_factor_of_a_far_stepped_unsigned_parameter_is_quiet():
         warnings.simplefilter("error")
         factor = t.jacobian_factor(theta)
     assert factor[free.index("b")] == 1.0 and np.all(np.isfinite(factor))
+
+
+@pytest.mark.parametrize("units, accepted", [
+    ("s;Nr.;-;°C;N;m/s", True),              # "Nr." labels the id column
+    ("sec;-;1;degC;N;m/s", True),            # "1": the dimensionless unit of rig software
+    ("s;#;1;°C;newton;meter/second", True),  # other spellings of the reader's units
+    ("s;-;-;°C;kN;m/s", False), ("s;-;-;K;N;m/s", False), ("ms;-;-;°C;N;m/s", False),
+])
+def test_units_rows_as_rig_software_writes_them(tmp_path, capsys, stops, units, accepted):
+    """A units row of a real export was refused for "Nr." over the id column and not
+    recognised at all when it wrote the coefficient's unit as "1" (then "time is not
+    numeric: row 1 holds 'sec'"); other spellings of the same unit pass, other units do not."""
+    from modelgen.cli import main
+
+    with open(stops[0], newline="") as fh:
+        rows = list(csv.reader(fh))
+    path = tmp_path / "units.csv"
+    text = ";".join(rows[0]) + "\n" + units + "\n" + "".join(";".join(r) + "\n" for r in rows[1:])
+    path.write_text(text, encoding="utf-8")
+    code = main(["data", "info", str(path)])
+    err = capsys.readouterr().err.strip().splitlines()
+    if accepted:
+        assert code == 0 and not err, err
+        a, b = list(open_procedure(stops[0]).applications()), list(open_procedure(path).applications())
+        assert all(np.array_equal(x.mu, y.mu) and np.array_equal(x.time, y.time) for x, y in zip(a, b))
+    else:
+        assert code == 2 and len(err) == 1 and "by the units row" in err[0], err

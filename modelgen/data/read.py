@@ -523,7 +523,10 @@ def _units_row(lines: list[str], delimiter: str) -> list[str] | None:
     first = next((line for line in lines[1:] if line.strip()), "")
     fields = [f.strip().strip('"') for f in first.split(delimiter)] if first else []
     width = len(lines[0].split(delimiter)) if lines else 0
-    if len(fields) == width and any(fields) and not any(_NUMERIC_FIELD.match(f) for f in fields if f):
+    # "1" is the dimensionless unit of rig software (beside "-"): a row of unit texts and 1s
+    # is a units row; a data row has a number in its time column at least
+    if (len(fields) == width and any(f and f != "1" for f in fields)
+            and not any(_NUMERIC_FIELD.match(f) for f in fields if f and f != "1")):
         return fields
     return None
 
@@ -538,9 +541,26 @@ def _check_units(path: Path, header: list[str], units: list[str], mapping: dict[
             raise DataFileError(f"the units row (line 2) is not UTF-8 text (column {column!r}: {unit!r}, e.g. a "
                                 "degree sign in Latin-1); save the CSV as UTF-8", source=str(path))
         key = re.sub(r"[\[\]()\s]", "", unit).lower()
-        if key not in {u.replace(" ", "") for u in CSV_UNITS[name]}:
+        if name == "application" and re.fullmatch(r"(nr|no|#|id|n°|num|number)?\.?", key):
+            continue                       # a label of the id column ("Nr.", "No."): no unit
+        if key not in {u.replace(" ", "") for u in CSV_UNITS[name]} and not _same_unit(unit, name):
             raise DataFileError(f"column {column!r} is in {unit!r} by the units row (line 2); the reader expects "
                                 f"{_UNIT_SHOWN[name]}: convert the column or remove the units row", source=str(path))
+
+
+def _same_unit(unit: str, name: str) -> bool:
+    """Whether ``unit`` is another spelling of the reader's unit of column ``name`` (``m s-1``,
+    ``meter/second``, ``newton``), as pint reads it; False for no unit or another one."""
+    from . import units
+
+    text = re.sub(r"[\[\]()]", "", unit).strip()
+    if not text or name == "application":
+        return False
+    try:
+        units.parse(text, "")
+    except UserError:
+        return False
+    return units.same_unit(text, units.TARGET_UNITS[name])
 
 
 def _head_lines(head: bytes) -> list[str]:
@@ -561,7 +581,7 @@ def _csv_layout(lines: list[str]) -> tuple[str, str, list[str] | None]:
     decimal = "."
     data = [line for line in lines[1:] if line.strip()]
     first = data[0] if data else ""
-    if first and not any(_NUMERIC_FIELD.match(f) for f in first.split(delimiter) if f.strip()):
+    if first and not any(_NUMERIC_FIELD.match(f) for f in first.split(delimiter) if f.strip() and f.strip() != "1"):
         first = data[1] if len(data) > 1 else ""          # a units row: judge the decimal by the data
     if delimiter != "," and first:
         fields = first.split(delimiter)
