@@ -402,3 +402,16 @@ def test_units_rows_as_rig_software_writes_them(tmp_path, capsys, stops, units, 
         assert all(np.array_equal(x.mu, y.mu) and np.array_equal(x.time, y.time) for x, y in zip(a, b))
     else:
         assert code == 2 and len(err) == 1 and "by the units row" in err[0], err
+
+
+def test_rows_of_empty_fields_are_skipped_like_blank_lines(tmp_path, stops):
+    """A spreadsheet export ends with rows of separators (``;;;;;``): the file was refused
+    ("application id missing at row 6001"); such rows hold nothing and are skipped like blank
+    lines, and the applications are those of the file without them."""
+    text = open(stops[0]).read()
+    path = tmp_path / "trailing.csv"
+    lines = text.splitlines()
+    path.write_text("\n".join(lines[:40] + [",,,,,"] + lines[40:] + [",,,,,", ",,,,,"]) + "\n")
+    a, b = list(open_procedure(stops[0]).applications()), list(open_procedure(path).applications())
+    assert len(a) == len(b) == 4
+    assert all(np.array_equal(x.mu, y.mu) and np.array_equal(x.time, y.time) for x, y in zip(a, b))

@@ -657,6 +657,24 @@ def _stamp_type(lines: list[str], layout: tuple, column: str):
     return pa.timestamp("ns", tz="UTC") if _ZONE.search(value.strip()) else pa.timestamp("ns")
 
 
+def _without_empty_rows(batch):
+    """The batch without rows whose every read field is empty (``;;;;;``, the rows a
+    spreadsheet writes after its data): skipped like blank lines, whose row numbers the
+    messages do not count either."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    if not batch.num_rows or not any(c.null_count for c in batch.columns):
+        return batch
+    empty = None
+    for column in batch.columns:
+        null = column.is_null()
+        if pa.types.is_string(column.type) or pa.types.is_large_string(column.type):
+            null = pc.or_(null, pc.fill_null(pc.equal(pc.utf8_trim_whitespace(column), ""), False))
+        empty = null if empty is None else pc.and_(empty, null)
+    return batch.filter(pc.invert(empty)) if pc.any(empty).as_py() else batch
+
+
 def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
     import pyarrow as pa
 
@@ -683,6 +701,7 @@ def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
     try:
         reader = _csv_reader(path, layout, cols, types)
         for batch in reader:
+            batch = _without_empty_rows(batch)
             n_rows += batch.num_rows
             out = {name: readers[name](batch.column(cols.index(mapping[name]))) for name in SIGNALS}
             out["application"] = batch.column(cols.index(mapping["application"]))
