@@ -415,3 +415,17 @@ def test_rows_of_empty_fields_are_skipped_like_blank_lines(tmp_path, stops):
     a, b = list(open_procedure(stops[0]).applications()), list(open_procedure(path).applications())
     assert len(a) == len(b) == 4
     assert all(np.array_equal(x.mu, y.mu) and np.array_equal(x.time, y.time) for x, y in zip(a, b))
+
+
+@pytest.mark.parametrize("bom", [False, True])
+def test_a_spreadsheet_sep_line_is_read(tmp_path, stops, bom):
+    """Excel writes ``sep=;`` as the first line of a CSV it exports for another locale: the
+    file was "not a readable CSV file (CSV parse error: Expected 2 columns, got 6 ...)"."""
+    with open(stops[0], newline="") as fh:
+        rows = list(csv.reader(fh))
+    text = "sep=;\r\n" + "".join(";".join(r).replace(".", ",") + "\r\n" for r in rows)
+    path = tmp_path / "excel.csv"
+    path.write_text(text, encoding="utf-8-sig" if bom else "utf-8")
+    a, b = list(open_procedure(stops[0]).applications()), list(open_procedure(path).applications())
+    assert len(a) == len(b) == 4
+    assert all(np.array_equal(x.mu, y.mu) and np.array_equal(x.time, y.time) for x, y in zip(a, b))

@@ -563,9 +563,22 @@ def _same_unit(unit: str, name: str) -> bool:
     return units.same_unit(text, units.TARGET_UNITS[name])
 
 
+#: the first line a spreadsheet may write to name the separator (``sep=;``)
+_SEP_LINE = re.compile(r"^\ufeff?\s*\"?sep=([,;\t])\"?\s*$")
+
+
 def _head_lines(head: bytes) -> list[str]:
-    """The text lines of a file head (:func:`_csv_head`), a UTF-8 byte-order mark dropped."""
-    return head.decode("utf-8", errors="replace").lstrip("\ufeff").splitlines()
+    """The text lines of a file head (:func:`_csv_head`), a UTF-8 byte-order mark and a
+    spreadsheet's ``sep=;`` line dropped (the reader skips that line too)."""
+    lines = head.decode("utf-8", errors="replace").lstrip("\ufeff").splitlines()
+    return lines[1:] if lines and _SEP_LINE.match(lines[0]) else lines
+
+
+def _sep_line(path: Path) -> bool:
+    """Whether the file starts with a spreadsheet's ``sep=`` line."""
+    with open(path, "rb") as fh:
+        first = fh.readline(64).decode("utf-8", errors="replace")
+    return bool(_SEP_LINE.match(first.rstrip("\r\n")))
 
 
 def _csv_layout(lines: list[str]) -> tuple[str, str, list[str] | None]:
@@ -599,7 +612,7 @@ def _csv_reader(path: Path, layout: tuple[str, str, list[str] | None], include: 
     delimiter, decimal, units = layout
     return pcsv.open_csv(
         path,
-        read_options=pcsv.ReadOptions(block_size=CSV_BLOCK_BYTES,
+        read_options=pcsv.ReadOptions(block_size=CSV_BLOCK_BYTES, skip_rows=1 if _sep_line(path) else 0,
                                       skip_rows_after_names=1 if units is not None else 0),
         parse_options=pcsv.ParseOptions(delimiter=delimiter),
         convert_options=pcsv.ConvertOptions(include_columns=include, column_types=types,
