@@ -429,3 +429,15 @@ def test_a_spreadsheet_sep_line_is_read(tmp_path, stops, bom):
     a, b = list(open_procedure(stops[0]).applications()), list(open_procedure(path).applications())
     assert len(a) == len(b) == 4
     assert all(np.array_equal(x.mu, y.mu) and np.array_equal(x.time, y.time) for x, y in zip(a, b))
+
+
+def test_metadata_above_a_plain_header_points_to_a_reading_profile(tmp_path, capsys, stops):
+    """Metadata lines above the header of a plain CSV gave only pyarrow's "Expected 1
+    columns, got 6"; the message now says where the wider lines start and what reads them."""
+    from modelgen.cli import main
+
+    path = tmp_path / "meta.csv"
+    path.write_text("Rig: XY-3\nOperator: A\n" + open(stops[0]).read())
+    assert main(["data", "info", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "line 3 has 6" in err[0] and "reading profile" in err[0], err

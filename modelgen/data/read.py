@@ -688,6 +688,19 @@ def _without_empty_rows(batch):
     return batch.filter(pc.invert(empty)) if pc.any(empty).as_py() else batch
 
 
+def _metadata_hint(lines: list[str], layout: tuple) -> str:
+    """A hint when the first line has fewer fields than the lines below it: metadata lines
+    above the header (``Rig: XY``), which a plain CSV file does not have."""
+    delimiter = layout[0]
+    widths = [(i + 1, len(line.split(delimiter))) for i, line in enumerate(lines[:200]) if line.strip()]
+    if len(widths) > 1:
+        line, most = max(widths, key=lambda w: w[1])
+        if widths[0][1] < most:
+            return (f"; its first line has {widths[0][1]} field(s) but line {line} has {most}: lines of metadata "
+                    f"above the header? read the file through a reading profile (--profile; docs/data.md)")
+    return ""
+
+
 def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
     import pyarrow as pa
 
@@ -698,7 +711,8 @@ def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
     try:
         header = _csv_reader(path, layout, None, None).schema.names
     except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
-        raise DataFileError(f"not a readable CSV file ({_brief(exc)})", source=str(path)) from None
+        raise DataFileError(f"not a readable CSV file ({_brief(exc)}){_metadata_hint(lines, layout)}",
+                            source=str(path)) from None
     _missing(mapping, header, path)
     if layout[2] is not None:
         _check_units(path, header, layout[2], mapping)
@@ -726,9 +740,11 @@ def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
                                 f"({_brief(exc)})", source=str(path)) from None
         if "conversion error" in str(exc):
             raise _csv_text_error(path, layout, cols, exc) from None
-        raise DataFileError(f"not a readable CSV file ({_brief(exc)})", source=str(path)) from None
+        raise DataFileError(f"not a readable CSV file ({_brief(exc)}){_metadata_hint(lines, layout)}",
+                            source=str(path)) from None
     except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
-        raise DataFileError(f"not a readable CSV file ({_brief(exc)})", source=str(path)) from None
+        raise DataFileError(f"not a readable CSV file ({_brief(exc)}){_metadata_hint(lines, layout)}",
+                            source=str(path)) from None
     if n_rows == 0:
         raise DataFileError("no data rows", source=str(path))
 
