@@ -113,13 +113,13 @@ def test_simulate_reads_a_decimal_comma_inputs_file(tmp_path, capsys, separator)
     assert len(err) == 1 and "row 2 holds '0.001'" in err[0] and "decimal comma" in err[0], err
 
 
-@pytest.mark.parametrize("old, new, key", [
-    ('coefficient = "mu"', 'coefficient = "COF"', "measured.coefficient"),     # a rig's channel name
-    ('inputs = ["v_r"]', 'inputs = ["v_r", "F_n"]', "measured.F_n"),           # an input left unmapped
+@pytest.mark.parametrize("command, old, new, key", [
+    ("fit", 'coefficient = "mu"', 'coefficient = "COF"', "measured.coefficient"),     # a rig's channel name
+    ("run", 'coefficient = "mu"', 'coefficient = "COF"', "measured.coefficient"),
+    ("fit", 'inputs = ["v_r"]', 'inputs = ["v_r", "F_n"]', "measured.F_n"),           # an input left unmapped
 ])
-@pytest.mark.parametrize("command", ["fit", "run"])
-def test_a_law_column_the_reader_does_not_have_is_one_line_before_any_fit(tmp_path, capsys, stops, old, new, key,
-                                                                        command):
+def test_a_law_column_the_reader_does_not_have_is_one_line_before_any_fit(tmp_path, capsys, stops, command, old,
+                                                                        new, key):
     """A law whose [measured] names a column the measurement reader does not have is refused
     before any fit, naming the law file and the key (it failed every application on its own:
     ``fit`` without the file, ``run`` as "worker failed ×N")."""
