@@ -441,3 +441,25 @@ def test_metadata_above_a_plain_header_points_to_a_reading_profile(tmp_path, cap
     assert main(["data", "info", str(path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "line 3 has 6" in err[0] and "reading profile" in err[0], err
+
+
+@pytest.mark.parametrize("entry, needle", [
+    ("v_s = -2.0", "declared sign"),                                   # bare nominal
+    ("v_s = { nominal = -2.0, scatter = 0.1 }", "declared sign"),
+])
+def test_a_procedure_truth_outside_the_law_is_refused(tmp_path, capsys, entry, needle):
+    """``data synth --procedure`` generated a Stribeck truth with v_s = -2 (a coefficient
+    growing to 10 with the speed) without a word; a nominal value breaking the law's declared
+    sign or its [admissible] bounds is one line naming the key."""
+    from modelgen.cli import main
+
+    (tmp_path / "p.toml").write_text(
+        '[procedure]\nname = "p"\nlaw = "stribeck.toml"\nschedule = "stops"\n\n[parameters]\n'
+        f'mu_s = {{ nominal = 0.55, scatter = 0.05 }}\nmu_k = 0.35\n{entry}\n')
+    from modelgen import paths
+    (tmp_path / "stribeck.toml").write_bytes((paths.models_dir() / "stribeck.toml").read_bytes())
+    code = main(["data", "synth", "--procedure", str(tmp_path / "p.toml"), "--out", str(tmp_path / "o.parquet"),
+                 "--applications", "2", "--duration", "5"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "'parameters.v_s" in err[0] and needle in err[0], err
+    assert not (tmp_path / "o.parquet").exists()

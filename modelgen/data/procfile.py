@@ -448,8 +448,24 @@ def _parameters(file: ModelFile, law: LawSpec, given: dict | None, scatter: floa
             raise file.fail(f"{where}.scatter", f"{spread:g} is outside [0, 2] (standard deviation of ln)")
         if abs(nominal) > 1e15:
             raise file.fail(f"{where}.nominal", f"{nominal:g} is too large (|value| <= 1e15)")
+        _check_physical(file, law, name, nominal, f"{where}.nominal" if isinstance(entry, dict) else where)
         out[name] = Nominal(nominal, spread, unit)
     return out
+
+
+def _check_physical(file: ModelFile, law: LawSpec, name: str, nominal: float, where: str) -> None:
+    """A truth's nominal value must keep the parameter's declared sign and lie in the law's
+    ``[admissible]`` bounds (the scatter keeps the sign, so every drawn value does too): a
+    Stribeck ``v_s = -2`` made a coefficient growing to 10 with the speed, generated without a word."""
+    sign = law.parameters[name].sign
+    if sign and nominal * sign <= 0:
+        raise file.fail(where, f"{nominal:g} breaks the declared sign of {name!r} in law {law.name!r} "
+                               f"({'positive' if sign > 0 else 'negative'})")
+    lo, hi = law.admissible.bounds.get(name, (-math.inf, math.inf))
+    if not lo <= nominal <= hi:
+        raise file.fail(where, f"{nominal:g} is outside the admissible region of {name!r} in law {law.name!r} "
+                               f"([{lo:g}, {hi:g}], its [admissible] bounds): the truth would be a law no "
+                               f"material has")
 
 
 def _wiring(file: ModelFile, law: LawSpec, inputs_table: dict):
