@@ -463,3 +463,17 @@ def test_a_procedure_truth_outside_the_law_is_refused(tmp_path, capsys, entry, n
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "'parameters.v_s" in err[0] and needle in err[0], err
     assert not (tmp_path / "o.parquet").exists()
+
+
+def test_a_folder_or_pattern_without_a_profile_says_what_reads_it(tmp_path, capsys):
+    """``--data exports/`` without a profile said "unknown file type '(no suffix)'" (the docs
+    promise "is a directory"); a folder and a glob pattern now name the reading profile."""
+    from modelgen.cli import main
+
+    (tmp_path / "exports").mkdir()
+    for target in (tmp_path / "exports", tmp_path / "exports" / "*.csv"):
+        assert main(["data", "info", str(target)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "reading profile" in err[0] and "--profile" in err[0], err
+    assert main(["data", "info", str(tmp_path / "exports")]) == 2
+    assert "is a directory" in capsys.readouterr().err

@@ -186,6 +186,9 @@ def _file_format(path: Path) -> str:
         return "parquet"
     if suffix in CSV_SUFFIXES:
         return "csv"
+    if path.is_dir():
+        raise DataFileError("is a directory, not a measurement file (a folder of rig exports is read through a "
+                            "reading profile: --profile NAME|FILE; docs/data.md)", source=str(path))
     raise DataFileError(f"unknown file type {path.suffix or '(no suffix)'!r} "
                         f"(expected .parquet, .pq or .csv)", source=str(path))
 
@@ -203,7 +206,9 @@ def _check_readable(path: Path) -> None:
     try:
         info = os.stat(path)
     except FileNotFoundError:
-        raise DataFileError("no such file", source=str(path)) from None
+        hint = (" (a pattern of several exports is read through a reading profile: --profile NAME|FILE; "
+                "docs/data.md)" if any(c in str(path) for c in "*?[") else "")
+        raise DataFileError("no such file" + hint, source=str(path)) from None
     except OSError as exc:
         raise DataFileError(f"cannot read: {exc.strerror or _brief(exc)}", source=str(path)) from None
     if stat.S_ISDIR(info.st_mode):
