@@ -477,3 +477,23 @@ def test_a_folder_or_pattern_without_a_profile_says_what_reads_it(tmp_path, caps
         assert len(err) == 1 and "reading profile" in err[0] and "--profile" in err[0], err
     assert main(["data", "info", str(tmp_path / "exports")]) == 2
     assert "is a directory" in capsys.readouterr().err
+
+
+def test_cea_json_is_standard_json_when_a_value_is_not_finite(tmp_path, capsys):
+    """A root at λ = 0 has no damping ratio and an infinite accuracy: ``--format json`` wrote
+    ``NaN`` and ``Infinity``, which strict JSON readers (jq, a browser) refuse; they are null."""
+    import json
+
+    from modelgen.cli import main
+
+    model = _tiny_fe(tmp_path / "zero", 0.0)          # K = mu*KR: one DOF without stiffness
+    assert main(["cea", str(model), "--format", "json"]) == 0
+    text = capsys.readouterr().out
+
+    def refuse(constant):
+        raise ValueError(constant)
+
+    data = json.loads(text, parse_constant=refuse)
+    zero = [e for e in data["eigenvalues"] if e["re"] == 0.0 and e["im"] == 0.0]
+    assert zero and zero[0]["damping_ratio"] is None and zero[0]["tolerance"] is None
+    assert data["verdict"].startswith("flutter")
