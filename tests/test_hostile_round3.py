@@ -497,3 +497,18 @@ def test_cea_json_is_standard_json_when_a_value_is_not_finite(tmp_path, capsys):
     zero = [e for e in data["eigenvalues"] if e["re"] == 0.0 and e["im"] == 0.0]
     assert zero and zero[0]["damping_ratio"] is None and zero[0]["tolerance"] is None
     assert data["verdict"].startswith("flutter")
+
+
+def test_simulate_refuses_a_parameter_no_material_has(tmp_path, capsys):
+    """``modelgen simulate ratestate.toml --set D_c=-1`` wrote a trace (theta running to
+    -1000 with a finite coefficient); a --set value breaking the declared sign is one line, as
+    for cea and run, while an undeclared sign (b < 0) stays allowed."""
+    from modelgen.cli import main
+
+    inputs = tmp_path / "in.csv"
+    inputs.write_text("time,v_r\n0,1e-3\n1,1e-3\n2,1e-2\n")
+    out = tmp_path / "trace.csv"
+    assert main(["simulate", "ratestate.toml", "--inputs", str(inputs), "--out", str(out), "--set", "D_c=-1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "D_c=-1" in err[0] and "sign" in err[0] and not out.exists(), err
+    assert main(["simulate", "ratestate.toml", "--inputs", str(inputs), "--out", str(out), "--set", "b=-0.01"]) == 0

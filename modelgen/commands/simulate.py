@@ -105,6 +105,32 @@ def _check_out(out, inputs, law, header: list[str] | None = None) -> None:
                         "never overwrites a file of yours, so give a new file name", source=str(path))
 
 
+def _refuse_outside(law, params: dict) -> None:
+    """``--set`` values that break a parameter's declared sign or the law's ``[admissible]``
+    region are one line (as for ``cea`` and ``run``): a trace of a law no material has
+    (rate-and-state with ``D_c = -1``: theta running to -1000) is not written."""
+    from ..errors import UserError
+    from ..identify.admissible import outside
+    from ..lawsim.api import _law_path
+    from ..symbolic.derive import friction_law
+    from ..symbolic.spec import read_law
+
+    if not params:
+        return
+    spec = read_law(_law_path(law))
+    for name, value in params.items():
+        declared = spec.parameters.get(name)
+        if declared is not None and declared.sign and value * declared.sign <= 0:
+            raise UserError(f"--set {name}={value:g}: breaks the declared sign of {name!r} "
+                            f"({'positive' if declared.sign > 0 else 'negative'})", source=str(spec.path))
+    if not spec.admissible.declared:
+        return
+    why = outside(friction_law(spec)[0], {k: v for k, v in params.items() if k in spec.parameters})[0]
+    if why:
+        raise UserError(f"--set: outside the admissible region of law {spec.name!r} ({why}); the law file's "
+                        f"[admissible] declares where it is physical", source=str(spec.path))
+
+
 @click.command("simulate")
 @click.argument("law", type=click.Path(dir_okay=False))
 @click.option("--inputs", "inputs", type=click.Path(dir_okay=False), required=True,
@@ -140,6 +166,7 @@ def command(law, inputs, out, settings, initial, input_hold, columns, rtol, atol
     from ..lawsim.api import simulate_law
 
     params = _numbers(_pairs(settings, "--set"), "--set")
+    _refuse_outside(law, params)
     if out is not None:
         _check_out(out, inputs, law)
     start = _pairs(initial, "--initial-state")
