@@ -512,3 +512,23 @@ def test_simulate_refuses_a_parameter_no_material_has(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "D_c=-1" in err[0] and "sign" in err[0] and not out.exists(), err
     assert main(["simulate", "ratestate.toml", "--inputs", str(inputs), "--out", str(out), "--set", "b=-0.01"]) == 0
+
+
+def test_no_usable_application_in_any_model_names_every_model(tmp_path, capsys):
+    """When no model of a study has a usable application, the one line named the first model
+    only; it now says that the others have none either."""
+    from modelgen.cli import main
+
+    rng = np.random.default_rng(3)
+    lines = ["time,application,mu,temperature,normal_force,velocity"]
+    for app in (1, 2):
+        for k in range(120):          # drags at one speed: neither law is determined
+            lines.append(f"{app * 100 + k * 0.01:.2f},{app},{0.4 + rng.normal(0, 0.002):.5f},"
+                         f"{80 + rng.normal(0, 0.3):.3f},{200 + rng.normal(0, 0.5):.3f},2.0")
+    path = tmp_path / "drags.csv"
+    path.write_text("\n".join(lines) + "\n")
+    code = main(["run", "--data", str(path), "--models", "hoffmann_stribeck,hoffmann_ratestate", "--out",
+                 str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and "hoffmann_stribeck: no usable application" in err[-1], err
+    assert "hoffmann_ratestate: none usable either" in err[-1], err[-1]

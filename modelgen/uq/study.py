@@ -837,6 +837,9 @@ def _require_usable(studies: dict, path) -> None:
     outside = sum(r.status == "inadmissible" for r in ms.records)
     suffix = (f"; {outside} fitted outside the law's admissible region: the {ms.label} law does not describe "
               "these data" if outside else "")
+    others = [name for name in studies if name != n]
+    if others:
+        suffix += f"; no model has one ({', '.join(others)}: none usable either)"
     raise no_usable(len(ms.records), [r.reason for r in ms.records], source=str(path), prefix=f"{n}: ",
                     suffix=suffix)
 
