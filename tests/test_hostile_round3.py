@@ -532,3 +532,39 @@ def test_no_usable_application_in_any_model_names_every_model(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and "hoffmann_stribeck: no usable application" in err[-1], err
     assert "hoffmann_ratestate: none usable either" in err[-1], err[-1]
+
+
+def test_a_profile_export_with_iso_timestamps_is_read_as_seconds(tmp_path, capsys, stops):
+    """A rig export whose time column is the logger's clock in ISO 8601 is read through a
+    reading profile as seconds since the file's first stamp (it was "no data rows under the
+    header"); the same numbers as the plain file, and a time unit on such a column is refused."""
+    import datetime
+
+    from modelgen.cli import main
+
+    with open(stops[0], newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    start = datetime.datetime(2024, 5, 1, 10, 0, 0)
+    lines = ["Rig: XY", "Zeit;Test;Reibwert;Temp;Kraft;v"]
+    for r in rows:
+        stamp = (start + datetime.timedelta(seconds=float(r["time"]))).isoformat(sep=" ")
+        lines.append(";".join([stamp, r["application"], r["mu"], r["temperature"], r["normal_force"],
+                               r["velocity"]]).replace(".", ",").replace(stamp.replace(".", ","), stamp))
+    export = tmp_path / "run.csv"
+    export.write_text("\n".join(lines) + "\n")
+    profile = tmp_path / "rig.toml"
+    text = ('[file]\nseparator = ";"\ndecimal = ","\n[applications]\nsplit = "column"\ncolumn = "Test"\n'
+            '[columns]\ntime = { column = "Zeit" }\nmu = { column = "Reibwert" }\ntemperature = { column = "Temp" }\n'
+            'normal_force = { column = "Kraft" }\nvelocity = { column = "v" }\n')
+    profile.write_text(text)
+    from modelgen.data import open_profiled
+
+    a, b = list(open_procedure(stops[0]).applications()), list(open_profiled(profile, [export]).applications())
+    t0 = a[0].time[0]
+    assert len(a) == len(b) == 4 and all(y.status == "ok" for y in b)
+    for x, y in zip(a, b):
+        assert np.allclose(y.time, x.time - t0, rtol=0, atol=1e-6) and np.array_equal(x.mu, y.mu)
+    profile.write_text(text.replace('time = { column = "Zeit" }', 'time = { column = "Zeit", unit = "ms" }'))
+    assert main(["data", "info", "--profile", str(profile), str(export)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "ISO 8601" in err[0] and "'ms'" in err[0], err

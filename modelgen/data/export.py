@@ -50,6 +50,7 @@ class Export:
     separator: str
     metadata: dict
     blocks: list
+    stamps: bool = False            # the time column holds ISO 8601 stamps (read as seconds)
 
 
 def metadata_of(lines: list[tuple[int, str]]) -> dict:
@@ -104,15 +105,51 @@ def _number(text: str, decimal: str) -> float:
     return float(text)
 
 
+#: an ISO 8601 date and time (``2024-05-01 10:00:01.5``, ``…T…Z``, ``…+02:00``): a time column
+#: of such stamps is read as seconds since the file's first stamp
+_ISO_STAMP = re.compile(r"^\s*\"?\d{4}-\d{2}-\d{2}[T ]\d{2}:\d{2}(:\d{2}(\.\d+)?)?(Z|[+-]\d{2}:?\d{2})?\"?\s*$")
+
+
 def _is_data(fields: list[str], width: int, decimal: str, probe: int) -> bool:
-    """A data row: at least ``width`` fields, the ``probe`` (time) field a number."""
+    """A data row: at least ``width`` fields, the ``probe`` (time) field a number or an ISO
+    8601 time stamp."""
     if len(fields) < width:
         return False
     try:
         _number(fields[probe], decimal)
     except ValueError:
-        return False
+        return bool(_ISO_STAMP.match(fields[probe]))
     return True
+
+
+def _stamp_values(rows: list[list[str]], index: int, name: str, lines: list[int], path: Path,
+                  clock: dict) -> np.ndarray:
+    """A time column of ISO 8601 stamps as float64 seconds since the file's first stamp
+    (``clock["origin"]``, integer nanoseconds, set by the first block); a value that is not a
+    stamp (or names a zone where the first does not) is one line naming it."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    texts = [r[index].strip().strip('"') for r in rows]
+    zoned = bool(re.search(r"(Z|[+-]\d{2}:?\d{2})$", texts[0]))
+    for k, t in enumerate(texts):
+        if t and not (_ISO_STAMP.match(t) and bool(re.search(r"(Z|[+-]\d{2}:?\d{2})$", t)) == zoned):
+            raise DataFileError(f"column {name!r} holds ISO 8601 time stamps (as its first row), but line {lines[k]} "
+                                f"holds {t[:40]!r}", source=str(path))
+    values = pa.array([t or None for t in texts], type=pa.string())
+    try:
+        ticks = values.cast(pa.timestamp("ns", tz="UTC") if zoned else pa.timestamp("ns")).cast(pa.int64())
+    except pa.ArrowInvalid as exc:
+        raise DataFileError(f"column {name!r}: a time stamp cannot be read ({str(exc).splitlines()[0][:120]})",
+                            source=str(path)) from None
+    valid = ~pc.is_null(ticks).to_numpy(zero_copy_only=False)
+    ns = ticks.to_numpy(zero_copy_only=False)
+    if clock.get("origin") is None and valid.any():
+        clock["origin"] = int(ns[valid][0])
+    out = np.full(len(texts), np.nan)
+    out[valid] = (ns[valid].astype(np.int64) - clock.get("origin", 0)) * 1e-9
+    clock["stamps"] = True
+    return out
 
 
 def _column_values(rows: list[list[str]], index: int, decimal: str, name: str, lines: list[int],
@@ -158,6 +195,7 @@ def read_export(path: Path, wanted: list[str], optional: list[str], *, separator
     blocks, file_lines = [], [(k + 1, lines[k]) for k in range(first) if lines[k].strip()]
     file_meta = metadata_of(file_lines)
     pending = []
+    clock: dict = {}
     i = first
     while i < len(lines):
         fields = _split(lines[i], sep) if lines[i].strip() else []
@@ -165,7 +203,7 @@ def read_export(path: Path, wanted: list[str], optional: list[str], *, separator
             pending.append((i + 1, lines[i]))
             i += 1
             continue
-        block, i = _block(lines, i, header, index, sep, decimal, units_row, path)
+        block, i = _block(lines, i, header, index, sep, decimal, units_row, path, clock)
         block.metadata = metadata_of(pending)
         block.n_metadata_lines = sum(1 for _, text in pending if text.strip())
         pending = []
@@ -174,7 +212,7 @@ def read_export(path: Path, wanted: list[str], optional: list[str], *, separator
     trailer = metadata_of(pending)
     if trailer:
         file_meta["after the last block"] = trailer
-    return Export(path, sep, file_meta, blocks)
+    return Export(path, sep, file_meta, blocks, stamps=bool(clock.get("stamps")))
 
 
 def _first_block_metadata(blocks: list, file_lines: list, file_meta: dict) -> None:
@@ -192,7 +230,7 @@ def _first_block_metadata(blocks: list, file_lines: list, file_meta: dict) -> No
         file_meta.update(metadata_of(file_lines[:-n]))
 
 
-def _block(lines, i, header, index, sep, decimal, units_row, path):
+def _block(lines, i, header, index, sep, decimal, units_row, path, clock=None):
     """Read the block whose header is line ``i``; returns (Block, index of the next line)."""
     header_line = i + 1
     i += 1
@@ -216,10 +254,15 @@ def _block(lines, i, header, index, sep, decimal, units_row, path):
                 # (a clock time, a date): say so, where "no data rows" would hide it
                 raise DataFileError(f"column {next(iter(index))!r} (time) is not numeric: line {i + 1} holds "
                                     f"{fields[probe][:40]!r}; a reading profile reads time as a number in its "
-                                    f"unit (s, ms, ...)", source=str(path))
+                                    f"unit (s, ms, ...) or as ISO 8601 stamps (2024-05-01 10:00:01.5)",
+                                    source=str(path))
             break
         rows.append(fields)
         numbers.append(i + 1)
         i += 1
-    values = {c: _column_values(rows, k, decimal, c, numbers, path) for c, k in index.items()}
+    clock = {} if clock is None else clock
+    time_column = next(iter(index))
+    stamped = bool(rows) and bool(_ISO_STAMP.match(rows[0][index[time_column]]))
+    values = {c: (_stamp_values(rows, k, c, numbers, path, clock) if stamped and c == time_column
+                  else _column_values(rows, k, decimal, c, numbers, path)) for c, k in index.items()}
     return Block(header, values, np.array(numbers, dtype=np.int64), units, {}, header_line), i

@@ -137,6 +137,11 @@ class ProfiledProcedure(Procedure):
         if p.units_row:
             for block in export.blocks:
                 self._check_units(path, block)
+        time = p.columns["time"]
+        if export.stamps and (time.factor != 1.0 or time.offset != 0.0):
+            raise DataFileError(f"column {time.column!r} holds ISO 8601 time stamps, read as seconds: the profile's "
+                                f"time unit {time.unit!r} (or scale) does not apply to them; remove it",
+                                source=str(path))
         return export
 
     def _check_units(self, path: Path, block) -> None:
