@@ -9,6 +9,14 @@ target (``target``: the same fit on the procedure's noise-free twin, see
 :mod:`modelgen.identify.calibration`), and the same two against the generator's own
 parameters (``truth``). Bars: robust SD(z) in [0.8, 1.25], coverage in [0.90, 0.98].
 
+For the ``default`` generator a second table compares with the *truth as measured*: each
+application's effective law, the generator's parameters with the application's mean patch
+level and mean COF / temperature sensor offsets folded in
+(:func:`modelgen.identify.calibration.as_measured`), and says how far the target lies from
+it. ``--decompose`` splits that distance into the parts of the within-application variation
+(the patch's ramp and cycles, the sensor drifts' slopes); ``--slow-basis Q`` measures a
+candidate standard error that counts the residual's slow structure as an error.
+
 Generators (every one carries the law's states over between applications; the
 rate-and-state law heals theta in the pauses, ``pause = "law"`` in its file):
 
@@ -20,7 +28,8 @@ rate-and-state law heals theta in the pauses, ``pause = "law"`` in its file):
 
 Usage (from the repository root)::
 
-    python benchmarks/bench_fit_calibration.py [--seeds 20] [--only ratestate,ostermeyer-oe,...]
+    python benchmarks/bench_fit_calibration.py [--seeds 20] [--first-seed 1000] [--only ratestate,...]
+        [--generators law,noise,default] [--decompose] [--slow-basis 24]
 """
 
 from __future__ import annotations
@@ -31,7 +40,14 @@ import time
 import numpy as np
 
 from modelgen import load_model
-from modelgen.identify.calibration import Generator, calibrate, calibrate_shared, robust_sd, with_shared
+from modelgen.identify.calibration import (
+    WITHIN_VARIANTS,
+    Generator,
+    calibrate,
+    calibrate_shared,
+    robust_sd,
+    with_shared,
+)
 from modelgen.paths import models_dir
 
 NO_DRIFT = {"mu_drift": 0.0, "temperature_drift": 0.0}
@@ -74,6 +90,62 @@ def print_cell(c, seconds: float) -> None:
           + f" | {verdict(sd_t, cov_t)} / {verdict(sd_g, cov_g)} | {seconds:.0f} s |", flush=True)
 
 
+def print_measured(cells) -> None:
+    """The rows with model error or drift against the truth as measured (each application's
+    effective law: ``modelgen.identify.calibration.as_measured``)."""
+    rows = [c for c in cells if c.generator == "default"]
+    if not rows:
+        return
+    print("\nAgainst the truth as measured (the generator's parameters with each application's mean patch "
+          "level m and mean COF / temperature sensor offsets d / c folded into its law):\n")
+    print("| law | strategy | generator | median abs m, d, c (patch sd within) | median abs rel. error (as measured) | "
+          "robust SD(z) / coverage % (as measured) | median abs(target - as measured) / se | bars |")
+    print("|---|---|---|---|---|---|---|---|")
+    for c in rows:
+        err, sd, cov, gap = c.median_error("measured"), c.sd_z("measured"), c.coverage("measured"), c.gap()
+        lv = np.nanmedian(np.abs(c.levels), axis=0)
+        print(f"| {c.law} | {c.strategy} | {c.generator} | {100 * lv[0]:.2f} %, {lv[1]:.5f}, {lv[2]:.2f} °C "
+              f"({100 * lv[3]:.2f} %) | "
+              + " ".join(f"{n} {100 * e:.2f} %" for n, e in zip(c.names, err)) + " | "
+              + " ".join(f"{n} {s:.2f}/{100 * v:.0f}" for n, s, v in zip(c.names, sd, cov)) + " | "
+              + " ".join(f"{n} {g:.2f}" for n, g in zip(c.names, gap))
+              + f" | {verdict(sd, cov)} |", flush=True)
+
+
+def print_within(cells) -> None:
+    """``--decompose``: what each part of the within-application variation does (median
+    |fit of the twin's variant − truth as measured| / se)."""
+    rows = [c for c in cells if c.gaps]
+    if not rows:
+        return
+    print("\nWhat moves the pseudo-true value away from the truth as measured: the twin with one part as "
+          "generated and the others at their constant levels, median abs(fit - as measured) / se:\n")
+    print("| law | strategy | generator | " + " | ".join(WITHIN_VARIANTS) + " | all (the target) |")
+    print("|---|---|---|" + "---|" * (len(WITHIN_VARIANTS) + 1))
+    for c in rows:
+        cols = [" ".join(f"{n} {np.nanmedian(g[:, j]):.2f}" for j, n in enumerate(c.names)) for g in c.gaps.values()]
+        cols.append(" ".join(f"{n} {g:.2f}" for n, g in zip(c.names, c.gap())))
+        print(f"| {c.law} | {c.strategy} | {c.generator} | " + " | ".join(cols) + " |", flush=True)
+
+
+def print_slow(cells, basis: int) -> None:
+    """``--slow-basis``: the candidate standard errors with the residual's slow structure."""
+    rows = [c for c in cells if c.se_slow is not None]
+    if not rows:
+        return
+    print(f"\nCandidate standard errors with the residual's slow structure as an error ({basis} Legendre "
+          "polynomials, `slow_misfit_covariance`; not used by the fits), robust SD(z) / coverage %:\n")
+    print("| law | strategy | generator | against the target | against the truth as measured | bars (as measured) |")
+    print("|---|---|---|---|---|---|")
+    for c in rows:
+        cols = []
+        for against in ("target", "measured"):
+            sd, cov = c.sd_z(against, slow=True), c.coverage(against, slow=True)
+            cols.append(" ".join(f"{n} {a:.2f}/{100 * v:.0f}" for n, a, v in zip(c.names, sd, cov)))
+        sd, cov = c.sd_z("measured", slow=True), c.coverage("measured", slow=True)
+        print(f"| {c.law} | {c.strategy} | {c.generator} | {cols[0]} | {cols[1]} | {verdict(sd, cov)} |", flush=True)
+
+
 def print_flagged(cells) -> None:
     """The parameters that applications not ok still report (partial pooling keeps them)."""
     print("\nParameters still reported by applications that are not `ok` (z against the truth, pooled "
@@ -95,6 +167,11 @@ def main():
     ap.add_argument("--first-seed", type=int, default=1000)
     ap.add_argument("--only", default="", help="comma-separated cells: " + ", ".join([*CELLS, "shared"]))
     ap.add_argument("--generators", default=",".join(GENERATORS))
+    ap.add_argument("--decompose", action="store_true",
+                    help="for the default generator: fit the twin's variants of WITHIN_VARIANTS too")
+    ap.add_argument("--slow-basis", type=int, default=0,
+                    help="for output error under the default generator: also the candidate standard errors "
+                         "with the residual's slow structure on this many Legendre polynomials")
     args = ap.parse_args()
     only = [c for c in args.only.split(",") if c] or [*CELLS, "shared"]
     seeds = range(args.first_seed, args.first_seed + args.seeds)
@@ -109,7 +186,9 @@ def main():
         law = load_model(model).law
         for name in args.generators.split(","):
             t0 = time.perf_counter()
-            c = calibrate(law, strategy, generator(cell, name), seeds)
+            extra = name == "default"
+            c = calibrate(law, strategy, generator(cell, name), seeds, decompose=extra and args.decompose,
+                          slow_basis=args.slow_basis if extra and strategy == "output-error" else 0)
             print_cell(c, time.perf_counter() - t0)
             cells.append(c)
     if "shared" in only:
@@ -122,6 +201,9 @@ def main():
             t0 = time.perf_counter()
             c = calibrate_shared(law, g, seeds)
             print_cell(c, time.perf_counter() - t0)
+    print_measured(cells)
+    print_within(cells)
+    print_slow(cells, args.slow_basis)
     print_flagged(cells)
 
 

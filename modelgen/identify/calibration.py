@@ -21,6 +21,16 @@ Two truths are compared:
   measurement error of one application; an offset that is constant within it cannot be
   told from a parameter, so it moves the target, not the scatter. Without model error and
   drift the two truths agree to the twin's noise.
+* ``measured`` (*the truth as measured*): the application's *effective* law, the
+  generator's parameters with the application's constant part of what the law does not
+  contain folded in (:func:`as_measured`). The model-error process multiplies the law's
+  coefficient by ``1 + patch`` and the COF and temperature sensors add slow drifts; a
+  constant factor ``1 + m`` and offset ``d`` on the coefficient, and an offset ``c`` on
+  the temperature, are for the shipped laws (up to the approximations
+  :data:`EFFECTIVE_LAWS` names) the same law with other parameters. That is the friction
+  of that application as its data show it, which no fit can tell from the parameters; what
+  remains between it and ``target`` is the part that varies within the application (the
+  patch ramp and cycles, the drifts' slopes) and what the law cannot absorb.
 
 The per-cell numbers are :class:`Cell`; :func:`calibrate` runs one cell, ``
 benchmarks/bench_fit_calibration.py`` prints the table.
@@ -41,7 +51,8 @@ from .equation_error import EquationError
 from .fit import output_error_start
 from .least_squares import AlgebraicLeastSquares, OutputError
 
-__all__ = ["Generator", "Cell", "calibrate", "robust_sd", "applications", "TWIN_NOISE", "SENSOR_NOISE"]
+__all__ = ["Generator", "Cell", "calibrate", "robust_sd", "applications", "as_measured", "application_levels",
+           "EFFECTIVE_LAWS", "TWIN_NOISE", "SENSOR_NOISE"]
 
 #: factor on every white sensor noise of the noise-free twin
 TWIN_NOISE = 1e-3
@@ -98,6 +109,72 @@ def applications(proc) -> list:
             for i in range(proc.n_applications)]
 
 
+def application_levels(proc, twin) -> dict:
+    """Per application (0-based arrays): ``m`` the constant factor of the model-error process
+    on the coefficient (the least-squares ``m`` of ``mu_law (1 + patch) ~ mu_law (1 + m)``:
+    ``Σ mu_law² patch / Σ mu_law²``), ``d`` the mean COF sensor offset and ``c`` the mean
+    temperature sensor offset (both from the noise-free twin ``twin``: its measured minus its
+    true columns, sensor noise × :data:`TWIN_NOISE`; the drifts have their own random stream,
+    so they are the noisy procedure's), and ``m_within`` the standard deviation of the patch
+    within the application (what no constant folds in)."""
+    n = proc.n_applications
+    out = {k: np.zeros(n) for k in ("m", "d", "c", "m_within")}
+    for i in range(n):
+        law_mu = np.asarray(proc.truth["mu_law"][i], dtype=np.float64)
+        patch = np.asarray(proc.truth["patch"][i], dtype=np.float64)
+        out["m"][i] = np.sum(law_mu ** 2 * patch) / np.sum(law_mu ** 2)
+        out["m_within"][i] = np.std(patch)
+        out["d"][i] = np.mean(np.asarray(twin.measured["mu"][i]) - np.asarray(twin.truth["mu"][i]))
+        out["c"][i] = np.mean(np.asarray(twin.measured["temperature"][i]) - np.asarray(twin.truth["temperature"][i]))
+    return out
+
+
+def _rate_and_state(p, m, d, c):
+    # mu_0 + a ln(v/v_0) + b ln(v_0 theta/D_c), times 1 + m, plus d: every term scales, the
+    # state (and D_c, v_0) do not; the offset is mu_0's
+    return {**p, "mu_0": p["mu_0"] * (1.0 + m) + d, "a": p["a"] * (1.0 + m), "b": p["b"] * (1.0 + m)}
+
+
+def _stribeck(p, m, d, c):
+    # mu_k + (mu_s - mu_k) exp(-v/v_s): both levels scale and shift, v_s does not
+    return {**p, "mu_s": p["mu_s"] * (1.0 + m) + d, "mu_k": p["mu_k"] * (1.0 + m) + d}
+
+
+def _ostermeyer(p, m, d, c):
+    # d(mu)/dt = -alpha((beta + |r|) mu - gamma T_p) is linear in mu: (1 + m) mu follows the
+    # same law with gamma (1 + m), exactly. A temperature offset c is T0 + c in the T_p
+    # equation, exactly; in the mu equation the simulated T_p is then the measured one, so
+    # gamma T_p = gamma (T_p + c) T_p / (T_p + c): folded to first order at the
+    # application's mean T_p (``T_mean``), like the COF offset d, which the law's steady
+    # coefficient gamma T_p / (beta + |r|) takes as a factor 1 + d / mu at the mean true mu
+    # (``mu_mean``, the patch in it).
+    gamma = p["gamma"] * (1.0 + m) * (1.0 + d / p["mu_mean"]) * p["T_mean"] / (p["T_mean"] + c)
+    return {**{k: v for k, v in p.items() if k not in ("mu_mean", "T_mean")}, "gamma": gamma, "T0": p["T0"] + c}
+
+
+#: law name -> (effective parameters, what is exact): the law with a constant factor 1 + m
+#: and offset d on its coefficient and an offset c on the temperature (:func:`as_measured`)
+EFFECTIVE_LAWS = {
+    "ratestate": (_rate_and_state, "exact for constant m and d (no temperature input)"),
+    "stribeck": (_stribeck, "exact for constant m and d (no temperature input)"),
+    "ostermeyer": (_ostermeyer, "exact for m (gamma (1 + m)) and for c in the T_p equation (T0 + c); c in the "
+                                "mu equation and d folded into gamma to first order at the mean mu and T_p"),
+}
+
+
+def as_measured(law_name: str, truth: dict, levels: dict, i: int, means: dict | None = None) -> dict | None:
+    """The effective parameters of application ``i`` (0-based): the generator's ``truth``
+    (name -> value) with the application's constant factor ``m``, COF offset ``d`` and
+    temperature offset ``c`` (:func:`application_levels`) folded in by the law's rule in
+    :data:`EFFECTIVE_LAWS`; ``means``: the application's mean true ``mu`` and temperature
+    (``mu_mean``, ``T_mean``; the Ostermeyer rule's first-order folds). None for a law
+    without a rule."""
+    rule = EFFECTIVE_LAWS.get(law_name)
+    if rule is None:
+        return None
+    return rule[0]({**truth, **(means or {})}, levels["m"][i], levels["d"][i], levels["c"][i])
+
+
 def robust_sd(z: np.ndarray) -> float:
     """1.4826 × median absolute deviation from the median (the SD for normal z)."""
     z = np.asarray(z, dtype=np.float64)
@@ -138,24 +215,50 @@ class Cell:
     #: z against the truth of the parameters that applications *not* ok still report (finite
     #: value and standard error; partial pooling keeps them): (n_values,), pooled over parameters
     flagged_z: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: the truth as measured (:func:`as_measured`), (n, k); NaN where the law has no rule or
+    #: there is no twin
+    measured: np.ndarray | None = None
+    #: per ok application: its constant factor m, COF offset d, temperature offset c and the
+    #: patch's standard deviation within it, (n, 4)
+    levels: np.ndarray | None = None
+    #: ``decompose``: per variant of the twin (:data:`WITHIN_VARIANTS`), |fit − measured| / se, (n, k)
+    gaps: dict = field(default_factory=dict)
+    #: ``slow_basis``: the standard errors with the residual's slow structure as an error
+    #: (:func:`slow_misfit_covariance`), (n, k)
+    se_slow: np.ndarray | None = None
 
-    def z(self, against: str = "target") -> np.ndarray:
-        ref = self.target if against == "target" else self.truth
+    def reference(self, against: str = "target") -> np.ndarray:
+        if against == "measured":
+            return self.measured if self.measured is not None else np.full_like(self.truth, np.nan)
+        return self.target if against == "target" else self.truth
+
+    def z(self, against: str = "target", slow: bool = False) -> np.ndarray:
+        ref = self.reference(against)
+        se = self.se_slow if slow else self.se
         with np.errstate(divide="ignore", invalid="ignore"):
-            return (self.estimate - ref) / self.se
+            return (self.estimate - ref) / se
 
-    def median_error(self) -> np.ndarray:
-        """Median |relative error| against the generator's truth (k,)."""
+    def median_error(self, against: str = "truth") -> np.ndarray:
+        """Median |relative error| against the generator's truth (or ``against``) (k,)."""
+        ref = self.reference(against)
         with np.errstate(divide="ignore", invalid="ignore"):
-            return np.nanmedian(np.abs(self.estimate / self.truth - 1.0), axis=0)
+            return np.nanmedian(np.abs(self.estimate / ref - 1.0), axis=0)
 
-    def sd_z(self, against: str = "target") -> np.ndarray:
-        return np.array([robust_sd(col) for col in self.z(against).T])
+    def gap(self, a: str = "target", b: str = "measured") -> np.ndarray:
+        """Median |a − b| in standard errors of the estimate, per parameter (k,): how far
+        the pseudo-true value lies from the truth as measured (what varies within an
+        application and what the effective law does not absorb)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            g = np.abs(self.reference(a) - self.reference(b)) / self.se
+        return np.array([np.nanmedian(col) if np.any(np.isfinite(col)) else np.nan for col in g.T])
 
-    def coverage(self, against: str = "target") -> np.ndarray:
+    def sd_z(self, against: str = "target", slow: bool = False) -> np.ndarray:
+        return np.array([robust_sd(col) for col in self.z(against, slow).T])
+
+    def coverage(self, against: str = "target", slow: bool = False) -> np.ndarray:
         """Share of 95 % intervals covering, over the applications whose z is finite (a
         missing target is no miss: :meth:`n_finite` says how many there are)."""
-        z = self.z(against)
+        z = self.z(against, slow)
         finite = np.isfinite(z)
         with np.errstate(invalid="ignore"):
             return np.sum((np.abs(z) <= 1.959964) & finite, axis=0) / np.sum(finite, axis=0)
@@ -218,18 +321,27 @@ def _se(est, names) -> np.ndarray:
     return np.sqrt(np.abs(np.diag(np.asarray(cov)[np.ix_(idx, idx)])))
 
 
-def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, twin: bool = True) -> Cell:
+def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, twin: bool = True,
+              decompose: bool = False, slow_basis: int = 0) -> Cell:
     """Fit every application of the procedures of ``seeds`` and (``twin``) of their
-    noise-free twins (without: the target is NaN)."""
+    noise-free twins (without: the target and the truth as measured are NaN).
+
+    ``decompose``: also fit the twin's variants of :data:`WITHIN_VARIANTS` (how far each
+    part of the within-application variation moves the fit from the truth as measured);
+    ``slow_basis`` > 0: also the standard errors of :func:`slow_misfit_covariance` with
+    that many Legendre polynomials (output error only)."""
     law = prepare(law)
     names = tuple(p for p in law.params if p not in law.fixed and p not in law.shared)
-    rows = {"estimate": [], "se": [], "truth": [], "target": []}
+    rows = {"estimate": [], "se": [], "truth": [], "target": [], "measured": [], "levels": [], "se_slow": []}
+    gaps = {k: [] for k in WITHIN_VARIANTS} if decompose and twin else {}
     flagged = []
     n_fits = 0
     seeds = list(seeds)
     for seed in seeds:
         noisy = generator.generate(seed)
-        quiet = applications(generator.generate(seed, TWIN_NOISE)) if twin else [None] * noisy.n_applications
+        twin_proc = generator.generate(seed, TWIN_NOISE) if twin else None
+        quiet = applications(twin_proc) if twin else [None] * noisy.n_applications
+        levels = application_levels(noisy, twin_proc) if twin else None
         for i, (app, still) in enumerate(zip(applications(noisy), quiet)):
             n_fits += 1
             est = _fit(app, law, strategy)
@@ -240,15 +352,117 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
             if still is not None:
                 ref = _twin_fit(still, law, strategy, est)
                 target = [ref.params_[n] if ref.status_ == "ok" else np.nan for n in names]
+            truth = {n: float(np.asarray(v)[i]) for n, v in noisy.params.items()}
             rows["estimate"].append([est.params_[n] for n in names])
             rows["se"].append(_se(est, names))
-            rows["truth"].append([float(np.asarray(noisy.params[n])[i]) for n in names])
+            rows["truth"].append([truth[n] for n in names])
             rows["target"].append(target)
+            rows["measured"].append(_measured_row(law.name, truth, levels, i, noisy, names))
+            rows["levels"].append([levels[k][i] for k in ("m", "d", "c", "m_within")] if levels else [np.nan] * 4)
+            se = rows["se"][-1]
+            rows["se_slow"].append(_slow_se(est, names, slow_basis) if slow_basis else [np.nan] * len(names))
+            for variant, values in gaps.items():
+                ref = _twin_fit(within_variant(variant, still, twin_proc, levels, i), law, strategy, est)
+                fitted = np.array([ref.params_[n] if ref.status_ == "ok" else np.nan for n in names])
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    values.append(np.abs(fitted - np.array(rows["measured"][-1])) / se)
         if progress:
             progress(seed)
-    arrays = {k: np.array(v, dtype=np.float64).reshape(-1, len(names)) for k, v in rows.items()}
+    arrays = {k: np.array(v, dtype=np.float64).reshape(-1, 4 if k == "levels" else len(names))
+              for k, v in rows.items()}
     return Cell(law.name, strategy, generator.name, names, arrays["estimate"], arrays["se"], arrays["truth"],
-                arrays["target"], n_fits, len(seeds), np.array(flagged, dtype=np.float64))
+                arrays["target"], n_fits, len(seeds), np.array(flagged, dtype=np.float64), arrays["measured"],
+                arrays["levels"], {k: np.array(v, dtype=np.float64).reshape(-1, len(names)) for k, v in gaps.items()},
+                arrays["se_slow"] if slow_basis else None)
+
+
+#: variants of an application's noise-free twin, each keeping one part of what the law does
+#: not contain as it varies within the application and the rest at its constant level (m,
+#: d, c of :func:`application_levels`); a fit of each against the truth as measured says
+#: what that part does to the parameters
+WITHIN_VARIANTS = {
+    "constant": "patch, COF offset and temperature offset at their constant levels (the effective law's exactness)",
+    "patch": "the patch process as generated (its ramp between the memory levels and its cycles)",
+    "cof drift": "the COF sensor drift as generated (its slope within the application)",
+    "temperature drift": "the temperature sensor drift as generated (its slope within the application)",
+}
+
+
+def within_variant(variant: str, still, twin, levels, i: int):
+    """The twin application ``still`` (of procedure ``twin``)
+    with its COF and temperature rebuilt from the truth: every part at its constant level
+    except the one ``variant`` names (:data:`WITHIN_VARIANTS`), without sensor noise (the
+    drifts as the twin's measured minus true columns, its noise × :data:`TWIN_NOISE` in them)."""
+    law_mu = np.asarray(twin.truth["mu_law"][i], dtype=np.float64)
+    true_mu = np.asarray(twin.truth["mu"][i], dtype=np.float64)
+    true_t = np.asarray(twin.truth["temperature"][i], dtype=np.float64)
+    cof = np.asarray(twin.measured["mu"][i]) - true_mu                               # drift + twin noise
+    temp = np.asarray(twin.measured["temperature"][i]) - true_t
+    m, d, c = levels["m"][i], levels["d"][i], levels["c"][i]
+    mu = (true_mu if variant == "patch" else law_mu * (1.0 + m)) + (cof if variant == "cof drift" else d)
+    temperature = true_t + (temp if variant == "temperature drift" else c)
+    return dataclasses.replace(still, mu=mu, temperature=temperature)
+
+
+def slow_misfit_covariance(est, basis: int) -> np.ndarray | None:
+    """Candidate (not used by the fits): the covariance of an output-error fit's free
+    unknowns (its transformed parameters) with the residual's *slow* structure counted as a
+    random error — per output, ``basis`` Legendre polynomials of degree 1 … ``basis`` over
+    the application with independent coefficients of one variance ``s²``, estimated by the
+    method of moments from the residual's components on them, which the fit's own Jacobian
+    has not absorbed (``u = Bᵀr``, ``E uᵀu = σ² tr G + s² tr G²``, ``G = Bᵀ(I − P)B``, σ²
+    the white level from the residual's first differences). Adds ``s² H⁺ JᵀB BᵀJ H⁺`` to the
+    fit's covariance. None where the fit has no residual layout."""
+    from numpy.polynomial import legendre
+
+    sol = getattr(est, "solution_", None)
+    present = getattr(est, "present_", None)
+    if sol is None or present is None:
+        return None
+    J, r = np.asarray(sol.J, dtype=np.float64), np.asarray(sol.r, dtype=np.float64)
+    n_out = len(est.law.outputs)
+    t = np.linspace(-1.0, 1.0, r.size // n_out)
+    P = np.stack([legendre.legval(t, np.eye(basis + 1)[j]) for j in range(1, basis + 1)], axis=1) * present[:, None]
+    Hp = np.linalg.pinv(J.T @ J)
+    extra = np.zeros((J.shape[1], J.shape[1]))
+    for o in range(n_out):
+        B = np.zeros((r.size, basis))
+        B[o::n_out] = P
+        G = B.T @ (B - J @ (Hp @ (J.T @ B)))
+        u = B.T @ r
+        diff = np.diff(r[o::n_out][present])
+        white = (1.4826 * np.median(np.abs(diff - np.median(diff)))) ** 2 / 2.0
+        s2 = max(0.0, (u @ u - white * np.trace(G)) / np.trace(G @ G))
+        JB = J.T @ B
+        extra += s2 * Hp @ JB @ JB.T @ Hp
+    return extra
+
+
+def _slow_se(est, names, basis: int) -> list:
+    """Standard errors of ``names`` with :func:`slow_misfit_covariance` added (NaN without)."""
+    extra = slow_misfit_covariance(est, basis) if est.covariance_ is not None else None
+    if extra is None:
+        return [np.nan] * len(names)
+    free = list(est.transform_.names)
+    k = len(free)
+    factor = est.transform_.jacobian_factor(est.solution_.theta[:k])
+    extra = extra[:k, :k] * factor[:, None] * factor[None, :]
+    cov = np.asarray(est.covariance_)
+    out = []
+    for n in names:
+        i, j = est.law.params.index(n), free.index(n)
+        out.append(float(np.sqrt(abs(cov[i, i]) + extra[j, j])))
+    return out
+
+
+def _measured_row(law_name, truth, levels, i, proc, names) -> list:
+    """The truth as measured of application ``i`` for ``names`` (NaN without twin or rule)."""
+    if levels is None:
+        return [np.nan] * len(names)
+    means = {"mu_mean": float(np.mean(np.asarray(proc.truth["mu"][i]))),
+             "T_mean": float(np.mean(np.asarray(proc.truth["temperature"][i])))}
+    p = as_measured(law_name, truth, levels, i, means)
+    return [np.nan] * len(names) if p is None else [p[n] for n in names]
 
 
 def _reported_z(est, names, truth) -> list:
