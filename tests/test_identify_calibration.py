@@ -280,3 +280,65 @@ def test_a_parameter_stepped_onto_its_bound_enters_the_others_standard_errors():
     # a boundary solution: no parameter is reported (the linearisation does not hold there)
     assert oe.status_ == "non-identifiable" and "bound of T0" in oe.reason_
     assert all(np.isnan(oe.params_[n]) for n in law.params)
+
+
+@pytest.mark.parametrize("law_file, x0", [("ratestate.toml", {"theta": 0.3}), ("stribeck.toml", {}),
+                                          ("ostermeyer.toml", {"mu": 0.38, "T_p": 140.0})],
+                         ids=["ratestate", "stribeck", "ostermeyer"])
+def test_the_effective_law_is_the_law_with_a_constant_factor_and_offsets(law_file, x0):
+    """``as_measured``: a constant factor 1 + m on the coefficient (the generator's patch
+    level) and a COF offset d are the same law with the rule's parameters — exactly for
+    rate-and-state and Stribeck; for Ostermeyer gamma (1 + m) exactly, a temperature offset
+    c exactly in the T_p equation (T0 + c) and the rest to first order (d / mu, c / T_p)."""
+    from modelgen.data.truthlaw import compiled, simulate
+    from modelgen.identify.calibration import as_measured
+
+    t = np.arange(0.0, 60.0, 0.01)
+    speed = 1.0 + 0.6 * (t > 20.0) - 0.5 * (t > 40.0)
+    inputs = {"v_r": speed[None, :], "F_n": (3000.0 + 500.0 * (t > 30.0))[None, :]}
+    path = str(models_dir() / law_file)
+    law = compiled(path)
+    truth = {"ratestate.toml": {"mu_0": 0.41, "a": 0.011, "b": 0.019, "D_c": 0.4, "v_0": 1.0},
+             "stribeck.toml": {"mu_s": 0.5, "mu_k": 0.38, "v_s": 0.5},
+             "ostermeyer.toml": {"alpha": 1e-4, "beta": 3000.0, "gamma": 10.7, "delta": 0.08, "epsilon": 0.04,
+                                 "T0": 110.0}}[law_file]
+    used = {k: v for k, v in inputs.items() if k in law.inputs}
+    base = simulate(path, truth, used, 0.01, x0)
+    m, d, c = 0.043, 0.0015, 0.9
+    if law_file == "ostermeyer.toml":
+        levels = {"m": [m], "d": [0.0], "c": [c]}
+        means = {"mu_mean": float(base["mu"].mean()), "T_mean": float(base["T_p"].mean())}
+        eff = as_measured(law.name, truth, levels, 0, means)
+        assert eff["gamma"] == pytest.approx(truth["gamma"] * (1 + m) * means["T_mean"] / (means["T_mean"] + c))
+        exact = simulate(path, {**eff, "gamma": truth["gamma"] * (1 + m)}, used, 0.01,
+                         {"mu": x0["mu"] * (1 + m), "T_p": x0["T_p"] + c})
+        np.testing.assert_allclose(exact["T_p"], base["T_p"] + c, rtol=1e-9)
+        # gamma (1 + m) alone: the offset of T_p enters the coefficient, by up to c / T_p;
+        # folded at the mean T_p (the rule) the error is measured 2.9x smaller on this record
+        # (T_p 140-301 C; within one application of the generator's procedures it varies less)
+        unfolded = np.max(np.abs(exact["mu"] / (base["mu"] * (1 + m)) - 1))
+        folded = simulate(path, eff, used, 0.01, {"mu": x0["mu"] * (1 + m), "T_p": x0["T_p"] + c})
+        error = np.max(np.abs(folded["mu"] / (base["mu"] * (1 + m)) - 1))
+        assert unfolded > 0.5 * c / base["T_p"].max()
+        assert error < 0.5 * unfolded, (error, unfolded)
+        return
+    eff = as_measured(law.name, truth, {"m": [m], "d": [d], "c": [c]}, 0)
+    folded = simulate(path, eff, used, 0.01, x0)
+    np.testing.assert_allclose(folded["coefficient"], base["coefficient"] * (1 + m) + d, rtol=1e-12, atol=1e-14)
+
+
+def test_the_truth_as_measured_is_what_a_constant_model_error_gives():
+    """Rate-and-state under the generator's model-error process and drifts: the twin with the
+    patch and the sensor offsets at their constant levels is fitted to the truth as measured
+    (within 0.1 standard errors; measured 0.01-0.02), which lies several standard errors from
+    the generator's parameters; the part of the process that varies within the application
+    is what moves the target (the table's ``--decompose``)."""
+    params = {"mu_0": (0.4, 0.03), "a": (0.012, 0.10), "b": (0.018, 0.10), "D_c": (0.5, 0.10), "v_0": (1.0, 0.0)}
+    g = Generator("default", str(models_dir() / "ratestate.toml"), "velocity_steps", params, {}, True,
+                  applications=3)
+    cell = calibrate(load_model("hoffmann_ratestate").law, "output-error", g, [1000], decompose=True)
+    assert cell.n == 3
+    assert np.all(np.abs(cell.levels[:, 0]) > 0.01)          # a patch level of several per cent
+    assert np.all(np.abs(cell.measured - cell.truth)[:, 0] > 3 * cell.se[:, 0])   # mu_0 moved by it
+    assert np.all(cell.gaps["constant"] < 0.1), cell.gaps["constant"]
+    assert np.all(cell.gaps["temperature drift"] < 0.1)     # rate-and-state has no temperature input
