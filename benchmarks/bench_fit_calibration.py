@@ -64,7 +64,14 @@ CELLS = {
     "ratestate": ("hoffmann_ratestate", "output-error", "ratestate.toml", "velocity_steps", RATESTATE, 6),
     "ostermeyer-ee": ("hoffmann_ostermeyer", "equation-error", "ostermeyer.toml", "ak_master", OSTERMEYER, 8),
     "ostermeyer-oe": ("hoffmann_ostermeyer", "output-error", "ostermeyer.toml", "ak_master", OSTERMEYER, 8),
+    # output error with a level trend per output fitted beside the law (modelgen.identify.trend):
+    # the application's effective law under a friction level that moves within it
+    "ratestate-trend": ("hoffmann_ratestate", "output-error-trend1", "ratestate.toml", "velocity_steps", RATESTATE, 6),
+    "ostermeyer-oe-trend": ("hoffmann_ostermeyer", "output-error-trend1", "ostermeyer.toml", "ak_master",
+                            OSTERMEYER, 8),
 }
+#: the cells run without --only (the trend cells on request)
+DEFAULT_CELLS = ("stribeck", "ratestate", "ostermeyer-ee", "ostermeyer-oe", "shared")
 GENERATORS = {"law": (NO_DRIFT, False), "noise": (LOUD, False), "default": ({}, True)}
 
 
@@ -173,7 +180,7 @@ def main():
                     help="for output error under the default generator: also the candidate standard errors "
                          "with the residual's slow structure on this many Legendre polynomials")
     args = ap.parse_args()
-    only = [c for c in args.only.split(",") if c] or [*CELLS, "shared"]
+    only = [c for c in args.only.split(",") if c] or list(DEFAULT_CELLS)
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     print("| law | strategy | generator | ok/fitted of procedures (targets) | median abs rel. error (truth) | "
           "robust SD(z) / coverage % (target) | robust SD(z) / coverage % (truth) | bars | time |")

@@ -342,3 +342,51 @@ def test_the_truth_as_measured_is_what_a_constant_model_error_gives():
     assert np.all(np.abs(cell.measured - cell.truth)[:, 0] > 3 * cell.se[:, 0])   # mu_0 moved by it
     assert np.all(cell.gaps["constant"] < 0.1), cell.gaps["constant"]
     assert np.all(cell.gaps["temperature drift"] < 0.1)     # rate-and-state has no temperature input
+
+
+def test_a_level_trend_within_the_application_is_not_put_into_the_law():
+    """Rate-and-state velocity steps with the COF level moving linearly by 0.004 (1 % of mu)
+    over the application, the way the generator's pad memory and COF drift move it: the
+    noise-free fit of plain output error puts the ramp into the law (b 1.6, D_c 1.0 standard
+    errors off the law at the application's mean level, measured), and the noise-based
+    standard error does not contain it; with the level trend fitted beside the law
+    (``output-error-trend1``) the estimate is the law at its mean level (0.02 standard
+    errors), its standard error wider by the ambiguity."""
+    import dataclasses
+
+    from modelgen.identify.base import prepare
+    from modelgen.identify.calibration import TWIN_NOISE, _fit, _se, _twin_fit, applications
+
+    params = {"mu_0": (0.4, 0.03), "a": (0.012, 0.10), "b": (0.018, 0.10), "D_c": (0.5, 0.10), "v_0": (1.0, 0.0)}
+    g = Generator("law", str(models_dir() / "ratestate.toml"), "velocity_steps", params,
+                  {"mu_drift": 0.0, "temperature_drift": 0.0}, False, applications=1)
+    law = prepare(load_model("hoffmann_ratestate").law)
+    names = ("mu_0", "a", "b", "D_c")
+    proc = g.generate(7)
+    app, still = applications(proc)[0], applications(g.generate(7, TWIN_NOISE))[0]
+    truth = np.array([proc.params[n][0] for n in names])
+    ramp = 0.002 * (app.time - app.time.mean()) / (0.5 * np.ptp(app.time))
+    bias = {}
+    for strategy in ("output-error", "output-error-trend1"):
+        est = _fit(dataclasses.replace(app, mu=app.mu + ramp), law, strategy)
+        assert est.status_ == "ok"
+        ref = _twin_fit(dataclasses.replace(still, mu=still.mu + ramp), law, strategy, est)
+        bias[strategy] = (np.array([ref.params_[n] for n in names]) - truth) / _se(est, names)
+    assert abs(bias["output-error"][2]) > 1.0, bias         # b: the ramp taken for the law
+    assert np.all(np.abs(bias["output-error-trend1"]) < 0.1), bias
+
+
+def test_output_error_with_a_level_trend_is_calibrated_without_one():
+    """Without model error the trend is a nuisance the data do not need: the estimate
+    stays at the law and its standard error, marginal over the trend, is calibrated within
+    the tolerance of 6 applications."""
+    params = {"mu_0": (0.4, 0.03), "a": (0.012, 0.10), "b": (0.018, 0.10), "D_c": (0.5, 0.10), "v_0": (1.0, 0.0)}
+    g = Generator("law", str(models_dir() / "ratestate.toml"), "velocity_steps", params,
+                  {"mu_drift": 0.0, "temperature_drift": 0.0}, False, applications=3)
+    cell = calibrate(load_model("hoffmann_ratestate").law, "output-error-trend1", g, range(2), twin=False)
+    assert cell.n == 6
+    assert np.all(cell.median_error() < 0.10)
+    z = cell.z("truth")
+    assert np.all(cell.coverage("truth") >= 0.95 - coverage_tolerance(cell.n))
+    pooled = robust_sd(z.ravel())
+    assert abs(pooled - 1.0) < robust_sd_tolerance(z.size), pooled

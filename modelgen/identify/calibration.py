@@ -283,7 +283,20 @@ def _fit(app, law, strategy: str, signals=None):
     start = None
     if law.library is not None and set(law.measured_states) == set(law.states):
         start = output_error_start(EquationError(law).fit(app, signals))
-    return OutputError(law, start=start).fit(app, signals)
+    return _output_error(law, strategy, start).fit(app, signals)
+
+
+#: strategy prefix of output error with a level trend of degree N per output
+#: (``output-error-trendN``, :class:`.trend.TrendOutputError`)
+TREND = "output-error-trend"
+
+
+def _output_error(law, strategy: str, start, weights=None):
+    if strategy.startswith(TREND):
+        from .trend import TrendOutputError
+
+        return TrendOutputError(law, start=start, weights=weights, degree=int(strategy[len(TREND):]))
+    return OutputError(law, start=start, weights=weights)
 
 
 class _TwinEquationError(EquationError):
@@ -310,7 +323,7 @@ def _twin_fit(still, law, strategy: str, noisy):
     if strategy == "algebraic":
         return AlgebraicLeastSquares(law).fit(still, signals)
     start = {k: v for k, v in noisy.params_.items() if np.isfinite(v)}
-    return OutputError(law, start=start, weights=getattr(noisy, "w_", None)).fit(still, signals)
+    return _output_error(law, strategy, start, getattr(noisy, "w_", None)).fit(still, signals)
 
 
 def _se(est, names) -> np.ndarray:
