@@ -278,4 +278,6 @@ def test_misfit_note_names_the_output_whose_residual_is_not_noise():
     assert misfit_note(None) == "" and misfit_note({"median": {"structured": {"mu": float("nan")}}}) == ""
     note = misfit_note({"median": {"structured": {"mu": 0.51, "T_p": 0.028, "x": MISFIT_NOTE + 0.01}}})
     assert note.startswith("the fitted law leaves a systematic misfit in mu (median 51 %")
+    # what the parameters mean under model error, and what the interval leaves out
+    assert "effective law" in note and "not material constants" in note and "varies within an application" in note
     assert "does not cover" in note

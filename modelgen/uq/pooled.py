@@ -378,14 +378,24 @@ MISFIT_NOTE = 0.1
 
 def misfit_note(adequacy: dict | None) -> str:
     """The note on P(stable | data) when the fitted law leaves a systematic misfit (the
-    largest median ``structured`` share over the outputs above :data:`MISFIT_NOTE`), or ""."""
+    largest median ``structured`` share over the outputs above :data:`MISFIT_NOTE`), or "".
+
+    What it says is measured by ``benchmarks/bench_fit_calibration.py`` (the truth as
+    measured, ``--decompose``, seeds 1000-1019 and 2000-2019): a friction level constant
+    within an application is the law with other parameters (folded in to 0.02 standard
+    errors for rate-and-state, 0.2 for Ostermeyer), while the part of the model error that
+    varies within an application (the pad memory's ramp and cycles, the sensors' drifts)
+    moves them by a median of up to 1.7 (rate-and-state output error), 2.1 (Ostermeyer) and
+    5.5 (Stribeck) standard errors that the fits' intervals do not contain."""
     median = ((adequacy or {}).get("median") or {}).get("structured") or {}
     worst = {k: float(v) for k, v in median.items() if v is not None and np.isfinite(v) and v > MISFIT_NOTE}
     if not worst:
         return ""
     name, share = max(worst.items(), key=lambda kv: kv[1])
     return (f"the fitted law leaves a systematic misfit in {name} (median {100 * share:.0f} % of the residual is "
-            "not noise): the interval does not cover what that misfit does to the parameters")
+            "not noise): each application's parameters are its effective law (its own friction level, such as a "
+            "pad-memory offset, folded in; not material constants), and the interval does not cover what the "
+            "misfit that varies within an application does to them")
 
 
 def stability_probabilities(ms, s: np.ndarray, seed, n_draws: int) -> tuple[dict, dict]:
