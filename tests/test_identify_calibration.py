@@ -390,3 +390,20 @@ def test_output_error_with_a_level_trend_is_calibrated_without_one():
     assert np.all(cell.coverage("truth") >= 0.95 - coverage_tolerance(cell.n))
     pooled = robust_sd(z.ravel())
     assert abs(pooled - 1.0) < robust_sd_tolerance(z.size), pooled
+
+
+def test_trend_degrees_are_per_output_and_checked():
+    from modelgen.identify.base import prepare
+    from modelgen.identify.calibration import _trend_degrees
+    from modelgen.identify.trend import TrendOutputError, trend_basis
+
+    law = prepare(load_model("hoffmann_ostermeyer").law)
+    assert _trend_degrees("2") == 2 and _trend_degrees("mu=5,T_p=1") == {"mu": 5, "T_p": 1}
+    assert TrendOutputError(law, degree={"mu": 5}).degree == {"mu": 5}
+    assert TrendOutputError(law, degree=2).degree == {name: 2 for name in law.outputs}
+    for bad in ({"x": 1}, {"mu": 0}, 0):
+        with pytest.raises(ValueError, match="trend degrees"):
+            TrendOutputError(law, degree=bad)
+    B = trend_basis(101, 3)
+    assert B.shape == (101, 3) and np.allclose(B[:, 0], np.linspace(-1, 1, 101))
+    assert abs(B[:, 0].mean()) < 1e-12          # no constant: the mean level stays in the law

@@ -287,15 +287,22 @@ def _fit(app, law, strategy: str, signals=None):
 
 
 #: strategy prefix of output error with a level trend of degree N per output
-#: (``output-error-trendN``, :class:`.trend.TrendOutputError`)
+#: (``output-error-trendN``, or per output ``output-error-trendmu=6,T_p=1``:
+#: :class:`.trend.TrendOutputError`)
 TREND = "output-error-trend"
+
+
+def _trend_degrees(text: str):
+    if "=" not in text:
+        return int(text)
+    return {k: int(v) for k, v in (part.split("=") for part in text.split(","))}
 
 
 def _output_error(law, strategy: str, start, weights=None):
     if strategy.startswith(TREND):
         from .trend import TrendOutputError
 
-        return TrendOutputError(law, start=start, weights=weights, degree=int(strategy[len(TREND):]))
+        return TrendOutputError(law, start=start, weights=weights, degree=_trend_degrees(strategy[len(TREND):]))
     return OutputError(law, start=start, weights=weights)
 
 

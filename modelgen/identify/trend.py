@@ -38,33 +38,46 @@ def trend_basis(n: int, degree: int) -> np.ndarray:
 
 class TrendOutputError(OutputError):
     """Output error with a level trend of ``degree`` Legendre polynomials per output
-    (module docstring); ``trend_`` after a fit: output -> (n_nodes,) the fitted trend."""
+    (module docstring; ``degree``: one for every output, or output -> degree, 0 for none);
+    ``trend_`` after a fit: output -> (n_nodes,) the fitted trend."""
 
     strategy = "output-error"
 
-    def __init__(self, law, options=None, start: dict | None = None, weights=None, degree: int = 1):
+    def __init__(self, law, options=None, start: dict | None = None, weights=None, degree=1):
         super().__init__(law, options, start, weights)
-        if degree < 1:
-            raise ValueError(f"trend degree must be >= 1, got {degree}")
-        self.degree = int(degree)
+        outputs = list(law.outputs) if hasattr(law, "outputs") else []
+        degrees = dict(degree) if isinstance(degree, dict) else {name: int(degree) for name in outputs}
+        unknown = sorted(set(degrees) - set(outputs)) if outputs else []
+        if unknown or any(d < 0 for d in degrees.values()) or not any(degrees.values()):
+            raise ValueError(f"trend degrees {degrees}: per output of {outputs}, >= 0, one at least >= 1")
+        #: output -> degree of its trend (0: none)
+        self.degree = degrees
 
     def _n_law(self) -> int:
         return len(self.transform_.names) + self.n_free_states_
 
+    def _degrees(self) -> list:
+        return [self.degree.get(name, 0) for name in self.law.outputs]
+
     def _extra0(self) -> np.ndarray:
-        self.basis_ = trend_basis(self.nodes_.size, self.degree)
-        return np.concatenate([super()._extra0(), np.zeros(len(self.law.outputs) * self.degree)])
+        top = max(self._degrees())
+        self.basis_ = trend_basis(self.nodes_.size, top)
+        return np.concatenate([super()._extra0(), np.zeros(sum(self._degrees()))])
+
+    def _trend_columns(self, m: int) -> np.ndarray:
+        n_out = len(self.law.outputs)
+        T = np.zeros((m, sum(self._degrees())))
+        j = 0
+        for o, d in enumerate(self._degrees()):
+            T[o::n_out, j:j + d] = self.basis_[:, :d] * self.W_[o][:, None]   # rows of output o
+            j += d
+        return T
 
     def _residual(self, theta, shift=None):
         n = self._n_law()
         r, J = super()._residual(theta[:n], shift)
-        n_out = len(self.law.outputs)
-        c = np.asarray(theta[n:], dtype=np.float64).reshape(n_out, self.degree)
-        T = np.zeros((r.size, n_out * self.degree))
-        for o in range(n_out):
-            cols = self.basis_ * self.W_[o][:, None]          # rows of output o: weighted basis
-            T[o::n_out, o * self.degree:(o + 1) * self.degree] = cols
-        return r + T @ c.ravel(), np.hstack([J, T])
+        T = self._trend_columns(r.size)
+        return r + T @ np.asarray(theta[n:], dtype=np.float64), np.hstack([J, T])
 
     def _z0(self):
         if not self.n_free_states_:
@@ -75,5 +88,7 @@ class TrendOutputError(OutputError):
     def _finish(self, signals):
         super()._finish(signals)
         if self.solution_ is not None:
-            c = self.solution_.theta[self._n_law():].reshape(len(self.law.outputs), self.degree)
-            self.trend_ = {name: self.basis_ @ c[o] for o, name in enumerate(self.law.outputs)}
+            c, j, self.trend_ = self.solution_.theta[self._n_law():], 0, {}
+            for name, d in zip(self.law.outputs, self._degrees()):
+                self.trend_[name] = self.basis_[:, :d] @ c[j:j + d]
+                j += d
