@@ -352,7 +352,7 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
     that many Legendre polynomials (output error only)."""
     law = prepare(law)
     names = tuple(p for p in law.params if p not in law.fixed and p not in law.shared)
-    rows = {"estimate": [], "se": [], "truth": [], "target": [], "measured": [], "levels": [], "se_slow": []}
+    rows = {k: [] for k in _ROWS}
     gaps = {k: [] for k in WITHIN_VARIANTS} if decompose and twin else {}
     flagged = []
     n_fits = 0
@@ -361,31 +361,15 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
         noisy = generator.generate(seed)
         twin_proc = generator.generate(seed, TWIN_NOISE) if twin else None
         quiet = applications(twin_proc) if twin else [None] * noisy.n_applications
-        levels = application_levels(noisy, twin_proc) if twin else None
+        context = (noisy, twin_proc, application_levels(noisy, twin_proc) if twin else None)
         for i, (app, still) in enumerate(zip(applications(noisy), quiet)):
             n_fits += 1
             est = _fit(app, law, strategy)
             if est.status_ != "ok":
                 flagged.extend(_reported_z(est, names, [float(np.asarray(noisy.params[n])[i]) for n in names]))
                 continue
-            target = [np.nan] * len(names)
-            if still is not None:
-                ref = _twin_fit(still, law, strategy, est)
-                target = [ref.params_[n] if ref.status_ == "ok" else np.nan for n in names]
-            truth = {n: float(np.asarray(v)[i]) for n, v in noisy.params.items()}
-            rows["estimate"].append([est.params_[n] for n in names])
-            rows["se"].append(_se(est, names))
-            rows["truth"].append([truth[n] for n in names])
-            rows["target"].append(target)
-            rows["measured"].append(_measured_row(law.name, truth, levels, i, noisy, names))
-            rows["levels"].append([levels[k][i] for k in ("m", "d", "c", "m_within")] if levels else [np.nan] * 4)
-            se = rows["se"][-1]
-            rows["se_slow"].append(_slow_se(est, names, slow_basis) if slow_basis else [np.nan] * len(names))
-            for variant, values in gaps.items():
-                ref = _twin_fit(within_variant(variant, still, twin_proc, levels, i), law, strategy, est)
-                fitted = np.array([ref.params_[n] if ref.status_ == "ok" else np.nan for n in names])
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    values.append(np.abs(fitted - np.array(rows["measured"][-1])) / se)
+            _append(rows, gaps, *_application_row(est, law, strategy, names, context, i, still, slow_basis,
+                                                  list(gaps)))
         if progress:
             progress(seed)
     arrays = {k: np.array(v, dtype=np.float64).reshape(-1, 4 if k == "levels" else len(names))
@@ -394,6 +378,41 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
                 arrays["target"], n_fits, len(seeds), np.array(flagged, dtype=np.float64), arrays["measured"],
                 arrays["levels"], {k: np.array(v, dtype=np.float64).reshape(-1, len(names)) for k, v in gaps.items()},
                 arrays["se_slow"] if slow_basis else None)
+
+
+_ROWS = ("estimate", "se", "truth", "target", "measured", "levels", "se_slow")
+
+
+def _append(rows: dict, gaps: dict, row: dict, gap: dict) -> None:
+    for k, v in row.items():
+        rows[k].append(v)
+    for k, v in gap.items():
+        gaps[k].append(v)
+
+
+def _application_row(est, law, strategy, names, context, i, still, slow_basis, variants) -> tuple[dict, dict]:
+    """One ok application's row of :func:`calibrate` (``_ROWS``) and its ``variants``' gaps;
+    ``context``: (noisy procedure, twin procedure or None, application levels or None)."""
+    noisy, twin_proc, levels = context
+    nan = [np.nan] * len(names)
+    target = nan
+    if still is not None:
+        ref = _twin_fit(still, law, strategy, est)
+        target = [ref.params_[n] if ref.status_ == "ok" else np.nan for n in names]
+    truth = {n: float(np.asarray(v)[i]) for n, v in noisy.params.items()}
+    se = _se(est, names)
+    measured = _measured_row(law.name, truth, levels, i, noisy, names)
+    row = {"estimate": [est.params_[n] for n in names], "se": se, "truth": [truth[n] for n in names],
+           "target": target, "measured": measured,
+           "levels": [levels[k][i] for k in ("m", "d", "c", "m_within")] if levels else [np.nan] * 4,
+           "se_slow": _slow_se(est, names, slow_basis) if slow_basis else nan}
+    gaps = {}
+    for variant in variants:
+        ref = _twin_fit(within_variant(variant, still, twin_proc, levels, i), law, strategy, est)
+        fitted = np.array([ref.params_[n] if ref.status_ == "ok" else np.nan for n in names])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gaps[variant] = np.abs(fitted - np.array(measured)) / se
+    return row, gaps
 
 
 #: variants of an application's noise-free twin, each keeping one part of what the law does
