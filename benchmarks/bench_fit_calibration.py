@@ -12,7 +12,7 @@ parameters (``truth``). Bars: robust SD(z) in [0.8, 1.25], coverage in [0.90, 0.
 For the ``default`` generator a second table compares with the *truth as measured*: each
 application's effective law, the generator's parameters with the application's mean patch
 level and mean COF / temperature sensor offsets folded in
-(:func:`modelgen.identify.calibration.as_measured`), and says how far the target lies from
+(:func:`as_measured`, :data:`EFFECTIVE_LAWS`), and says how far the target lies from
 it. ``--decompose`` splits that distance into the parts of the within-application variation
 (the patch's ramp and cycles, the sensor drifts' slopes); ``--slow-basis Q`` measures a
 candidate standard error that counts the residual's slow structure as an error.
@@ -75,6 +75,54 @@ DEFAULT_CELLS = ("stribeck", "ratestate", "ostermeyer-ee", "ostermeyer-oe", "sha
 GENERATORS = {"law": (NO_DRIFT, False), "noise": (LOUD, False), "default": ({}, True)}
 
 
+# --------------------------------------------------------------------------- the truth as measured
+# The generator's model error multiplies the law's coefficient by 1 + patch and the sensors add
+# slow drifts; a constant factor 1 + m and COF offset d on the coefficient and a temperature
+# offset c are, for the shipped laws, the same law with other parameters. These rules name the
+# laws' parameters, so they live here, not in the package (model facts live in the model files).
+
+
+def _rate_and_state(p, m, d, c, means):
+    # mu_0 + a ln(v/v_0) + b ln(v_0 theta/D_c), times 1 + m, plus d: every term scales, the
+    # state (and D_c, v_0) do not; the offset is mu_0's. No temperature input.
+    return {**p, "mu_0": p["mu_0"] * (1.0 + m) + d, "a": p["a"] * (1.0 + m), "b": p["b"] * (1.0 + m)}
+
+
+def _stribeck(p, m, d, c, means):
+    # mu_k + (mu_s - mu_k) exp(-v/v_s): both levels scale and shift, v_s does not
+    return {**p, "mu_s": p["mu_s"] * (1.0 + m) + d, "mu_k": p["mu_k"] * (1.0 + m) + d}
+
+
+def _ostermeyer(p, m, d, c, means):
+    # d(mu)/dt = -alpha((beta + |r|) mu - gamma T_p) is linear in mu: (1 + m) mu follows the
+    # same law with gamma (1 + m), exactly. A temperature offset c is T0 + c in the T_p
+    # equation, exactly; in the mu equation the simulated T_p is then the measured one, so
+    # gamma T_p = gamma (T_p + c) T_p / (T_p + c): folded to first order at the
+    # application's mean T_p, like the COF offset d, which the law's steady coefficient
+    # gamma T_p / (beta + |r|) takes as a factor 1 + d / mu at the mean true mu (the patch in it).
+    t, mu = means["T_mean"], means["mu_mean"]
+    return {**p, "gamma": p["gamma"] * (1.0 + m) * (1.0 + d / mu) * t / (t + c), "T0": p["T0"] + c}
+
+
+#: law name -> (effective parameters, what is exact)
+EFFECTIVE_LAWS = {
+    "ratestate": (_rate_and_state, "exact for constant m and d (no temperature input)"),
+    "stribeck": (_stribeck, "exact for constant m and d (no temperature input)"),
+    "ostermeyer": (_ostermeyer, "exact for m (gamma (1 + m)) and for c in the T_p equation (T0 + c); c in the "
+                                "mu equation and d folded into gamma to first order at the mean mu and T_p"),
+}
+
+
+def as_measured(law_name: str, truth: dict, m: float, d: float, c: float, means: dict) -> dict | None:
+    """The effective parameters of one application (``calibrate(..., effective=as_measured)``):
+    the generator's ``truth`` (name -> value) with its constant factor ``1 + m``, COF offset
+    ``d`` and temperature offset ``c`` folded in by the law's rule in :data:`EFFECTIVE_LAWS`;
+    ``means``: its mean true coefficient and temperature (``application_means``). None for a
+    law without a rule."""
+    rule = EFFECTIVE_LAWS.get(law_name)
+    return None if rule is None else rule[0](dict(truth), m, d, c, means)
+
+
 def generator(cell: str, name: str) -> Generator:
     _, _, law_file, schedule, parameters, n = CELLS[cell]
     noise, model_error = GENERATORS[name]
@@ -99,7 +147,7 @@ def print_cell(c, seconds: float) -> None:
 
 def print_measured(cells) -> None:
     """The rows with model error or drift against the truth as measured (each application's
-    effective law: ``modelgen.identify.calibration.as_measured``)."""
+    effective law: :func:`as_measured`)."""
     rows = [c for c in cells if c.generator == "default"]
     if not rows:
         return
@@ -195,7 +243,8 @@ def main():
             t0 = time.perf_counter()
             extra = name == "default"
             c = calibrate(law, strategy, generator(cell, name), seeds, decompose=extra and args.decompose,
-                          slow_basis=args.slow_basis if extra and strategy == "output-error" else 0)
+                          slow_basis=args.slow_basis if extra and strategy == "output-error" else 0,
+                          effective=as_measured)
             print_cell(c, time.perf_counter() - t0)
             cells.append(c)
     if "shared" in only:

@@ -282,16 +282,30 @@ def test_a_parameter_stepped_onto_its_bound_enters_the_others_standard_errors():
     assert all(np.isnan(oe.params_[n]) for n in law.params)
 
 
+def _bench():
+    """benchmarks/bench_fit_calibration.py (the effective-law rules name the laws' parameters,
+    so they live with the benchmark, not in the package)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_fit_calibration.py"
+    spec = importlib.util.spec_from_file_location("bench_fit_calibration", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 @pytest.mark.parametrize("law_file, x0", [("ratestate.toml", {"theta": 0.3}), ("stribeck.toml", {}),
                                           ("ostermeyer.toml", {"mu": 0.38, "T_p": 140.0})],
                          ids=["ratestate", "stribeck", "ostermeyer"])
 def test_the_effective_law_is_the_law_with_a_constant_factor_and_offsets(law_file, x0):
-    """``as_measured``: a constant factor 1 + m on the coefficient (the generator's patch
+    """The benchmark's ``as_measured``: a constant factor 1 + m on the coefficient (the generator's patch
     level) and a COF offset d are the same law with the rule's parameters — exactly for
     rate-and-state and Stribeck; for Ostermeyer gamma (1 + m) exactly, a temperature offset
     c exactly in the T_p equation (T0 + c) and the rest to first order (d / mu, c / T_p)."""
     from modelgen.data.truthlaw import compiled, simulate
-    from modelgen.identify.calibration import as_measured
+
+    as_measured = _bench().as_measured
 
     t = np.arange(0.0, 60.0, 0.01)
     speed = 1.0 + 0.6 * (t > 20.0) - 0.5 * (t > 40.0)
@@ -306,9 +320,8 @@ def test_the_effective_law_is_the_law_with_a_constant_factor_and_offsets(law_fil
     base = simulate(path, truth, used, 0.01, x0)
     m, d, c = 0.043, 0.0015, 0.9
     if law_file == "ostermeyer.toml":
-        levels = {"m": [m], "d": [0.0], "c": [c]}
         means = {"mu_mean": float(base["mu"].mean()), "T_mean": float(base["T_p"].mean())}
-        eff = as_measured(law.name, truth, levels, 0, means)
+        eff = as_measured(law.name, truth, m, 0.0, c, means)
         assert eff["gamma"] == pytest.approx(truth["gamma"] * (1 + m) * means["T_mean"] / (means["T_mean"] + c))
         exact = simulate(path, {**eff, "gamma": truth["gamma"] * (1 + m)}, used, 0.01,
                          {"mu": x0["mu"] * (1 + m), "T_p": x0["T_p"] + c})
@@ -322,7 +335,7 @@ def test_the_effective_law_is_the_law_with_a_constant_factor_and_offsets(law_fil
         assert unfolded > 0.5 * c / base["T_p"].max()
         assert error < 0.5 * unfolded, (error, unfolded)
         return
-    eff = as_measured(law.name, truth, {"m": [m], "d": [d], "c": [c]}, 0)
+    eff = as_measured(law.name, truth, m, d, c, {})
     folded = simulate(path, eff, used, 0.01, x0)
     np.testing.assert_allclose(folded["coefficient"], base["coefficient"] * (1 + m) + d, rtol=1e-12, atol=1e-14)
 
@@ -336,7 +349,8 @@ def test_the_truth_as_measured_is_what_a_constant_model_error_gives():
     params = {"mu_0": (0.4, 0.03), "a": (0.012, 0.10), "b": (0.018, 0.10), "D_c": (0.5, 0.10), "v_0": (1.0, 0.0)}
     g = Generator("default", str(models_dir() / "ratestate.toml"), "velocity_steps", params, {}, True,
                   applications=3)
-    cell = calibrate(load_model("hoffmann_ratestate").law, "output-error", g, [1000], decompose=True)
+    cell = calibrate(load_model("hoffmann_ratestate").law, "output-error", g, [1000], decompose=True,
+                     effective=_bench().as_measured)
     assert cell.n == 3
     assert np.all(np.abs(cell.levels[:, 0]) > 0.01)          # a patch level of several per cent
     assert np.all(np.abs(cell.measured - cell.truth)[:, 0] > 3 * cell.se[:, 0])   # mu_0 moved by it

@@ -23,11 +23,13 @@ Two truths are compared:
   drift the two truths agree to the twin's noise.
 * ``measured`` (*the truth as measured*): the application's *effective* law, the
   generator's parameters with the application's constant part of what the law does not
-  contain folded in (:func:`as_measured`). The model-error process multiplies the law's
+  contain folded in (``effective`` of :func:`calibrate`: a law's rule, which names its
+  parameters and so lives with the benchmark, ``benchmarks/bench_fit_calibration.py``
+  ``EFFECTIVE_LAWS``). The model-error process multiplies the law's
   coefficient by ``1 + patch`` and the COF and temperature sensors add slow drifts; a
   constant factor ``1 + m`` and offset ``d`` on the coefficient, and an offset ``c`` on
-  the temperature, are for the shipped laws (up to the approximations
-  :data:`EFFECTIVE_LAWS` names) the same law with other parameters. That is the friction
+  the temperature, are for the shipped laws (up to the approximations the rules name) the
+  same law with other parameters. That is the friction
   of that application as its data show it, which no fit can tell from the parameters; what
   remains between it and ``target`` is the part that varies within the application (the
   patch ramp and cycles, the drifts' slopes) and what the law cannot absorb.
@@ -51,8 +53,8 @@ from .equation_error import EquationError
 from .fit import output_error_start
 from .least_squares import AlgebraicLeastSquares, OutputError
 
-__all__ = ["Generator", "Cell", "calibrate", "robust_sd", "applications", "as_measured", "application_levels",
-           "EFFECTIVE_LAWS", "TWIN_NOISE", "SENSOR_NOISE"]
+__all__ = ["Generator", "Cell", "calibrate", "robust_sd", "applications", "application_levels", "application_means",
+           "within_variant", "slow_misfit_covariance", "TWIN_NOISE", "SENSOR_NOISE"]
 
 #: factor on every white sensor noise of the noise-free twin
 TWIN_NOISE = 1e-3
@@ -129,52 +131,6 @@ def application_levels(proc, twin) -> dict:
     return out
 
 
-def _rate_and_state(p, m, d, c):
-    # mu_0 + a ln(v/v_0) + b ln(v_0 theta/D_c), times 1 + m, plus d: every term scales, the
-    # state (and D_c, v_0) do not; the offset is mu_0's
-    return {**p, "mu_0": p["mu_0"] * (1.0 + m) + d, "a": p["a"] * (1.0 + m), "b": p["b"] * (1.0 + m)}
-
-
-def _stribeck(p, m, d, c):
-    # mu_k + (mu_s - mu_k) exp(-v/v_s): both levels scale and shift, v_s does not
-    return {**p, "mu_s": p["mu_s"] * (1.0 + m) + d, "mu_k": p["mu_k"] * (1.0 + m) + d}
-
-
-def _ostermeyer(p, m, d, c):
-    # d(mu)/dt = -alpha((beta + |r|) mu - gamma T_p) is linear in mu: (1 + m) mu follows the
-    # same law with gamma (1 + m), exactly. A temperature offset c is T0 + c in the T_p
-    # equation, exactly; in the mu equation the simulated T_p is then the measured one, so
-    # gamma T_p = gamma (T_p + c) T_p / (T_p + c): folded to first order at the
-    # application's mean T_p (``T_mean``), like the COF offset d, which the law's steady
-    # coefficient gamma T_p / (beta + |r|) takes as a factor 1 + d / mu at the mean true mu
-    # (``mu_mean``, the patch in it).
-    gamma = p["gamma"] * (1.0 + m) * (1.0 + d / p["mu_mean"]) * p["T_mean"] / (p["T_mean"] + c)
-    return {**{k: v for k, v in p.items() if k not in ("mu_mean", "T_mean")}, "gamma": gamma, "T0": p["T0"] + c}
-
-
-#: law name -> (effective parameters, what is exact): the law with a constant factor 1 + m
-#: and offset d on its coefficient and an offset c on the temperature (:func:`as_measured`)
-EFFECTIVE_LAWS = {
-    "ratestate": (_rate_and_state, "exact for constant m and d (no temperature input)"),
-    "stribeck": (_stribeck, "exact for constant m and d (no temperature input)"),
-    "ostermeyer": (_ostermeyer, "exact for m (gamma (1 + m)) and for c in the T_p equation (T0 + c); c in the "
-                                "mu equation and d folded into gamma to first order at the mean mu and T_p"),
-}
-
-
-def as_measured(law_name: str, truth: dict, levels: dict, i: int, means: dict | None = None) -> dict | None:
-    """The effective parameters of application ``i`` (0-based): the generator's ``truth``
-    (name -> value) with the application's constant factor ``m``, COF offset ``d`` and
-    temperature offset ``c`` (:func:`application_levels`) folded in by the law's rule in
-    :data:`EFFECTIVE_LAWS`; ``means``: the application's mean true ``mu`` and temperature
-    (``mu_mean``, ``T_mean``; the Ostermeyer rule's first-order folds). None for a law
-    without a rule."""
-    rule = EFFECTIVE_LAWS.get(law_name)
-    if rule is None:
-        return None
-    return rule[0]({**truth, **(means or {})}, levels["m"][i], levels["d"][i], levels["c"][i])
-
-
 def robust_sd(z: np.ndarray) -> float:
     """1.4826 × median absolute deviation from the median (the SD for normal z)."""
     z = np.asarray(z, dtype=np.float64)
@@ -215,7 +171,7 @@ class Cell:
     #: z against the truth of the parameters that applications *not* ok still report (finite
     #: value and standard error; partial pooling keeps them): (n_values,), pooled over parameters
     flagged_z: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    #: the truth as measured (:func:`as_measured`), (n, k); NaN where the law has no rule or
+    #: the truth as measured (``effective`` of :func:`calibrate`), (n, k); NaN without a rule or
     #: there is no twin
     measured: np.ndarray | None = None
     #: per ok application: its constant factor m, COF offset d, temperature offset c and the
@@ -342,9 +298,14 @@ def _se(est, names) -> np.ndarray:
 
 
 def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, twin: bool = True,
-              decompose: bool = False, slow_basis: int = 0) -> Cell:
+              decompose: bool = False, slow_basis: int = 0, effective=None) -> Cell:
     """Fit every application of the procedures of ``seeds`` and (``twin``) of their
     noise-free twins (without: the target and the truth as measured are NaN).
+
+    ``effective(law_name, truth, m, d, c, means)``: the truth as measured — the law's
+    parameters with a constant factor ``1 + m`` and offset ``d`` on its coefficient and an
+    offset ``c`` on the temperature folded in (name -> value), None for a law without a
+    rule; ``means``: :func:`application_means`. Without it the truth as measured is NaN.
 
     ``decompose``: also fit the twin's variants of :data:`WITHIN_VARIANTS` (how far each
     part of the within-application variation moves the fit from the truth as measured);
@@ -369,7 +330,7 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
                 flagged.extend(_reported_z(est, names, [float(np.asarray(noisy.params[n])[i]) for n in names]))
                 continue
             _append(rows, gaps, *_application_row(est, law, strategy, names, context, i, still, slow_basis,
-                                                  list(gaps)))
+                                                  list(gaps), effective))
         if progress:
             progress(seed)
     arrays = {k: np.array(v, dtype=np.float64).reshape(-1, 4 if k == "levels" else len(names))
@@ -390,7 +351,8 @@ def _append(rows: dict, gaps: dict, row: dict, gap: dict) -> None:
         gaps[k].append(v)
 
 
-def _application_row(est, law, strategy, names, context, i, still, slow_basis, variants) -> tuple[dict, dict]:
+def _application_row(est, law, strategy, names, context, i, still, slow_basis, variants,
+                     effective) -> tuple[dict, dict]:
     """One ok application's row of :func:`calibrate` (``_ROWS``) and its ``variants``' gaps;
     ``context``: (noisy procedure, twin procedure or None, application levels or None)."""
     noisy, twin_proc, levels = context
@@ -401,7 +363,7 @@ def _application_row(est, law, strategy, names, context, i, still, slow_basis, v
         target = [ref.params_[n] if ref.status_ == "ok" else np.nan for n in names]
     truth = {n: float(np.asarray(v)[i]) for n, v in noisy.params.items()}
     se = _se(est, names)
-    measured = _measured_row(law.name, truth, levels, i, noisy, names)
+    measured = _measured_row(effective, law.name, truth, levels, i, noisy, names)
     row = {"estimate": [est.params_[n] for n in names], "se": se, "truth": [truth[n] for n in names],
            "target": target, "measured": measured,
            "levels": [levels[k][i] for k in ("m", "d", "c", "m_within")] if levels else [np.nan] * 4,
@@ -494,13 +456,18 @@ def _slow_se(est, names, basis: int) -> list:
     return out
 
 
-def _measured_row(law_name, truth, levels, i, proc, names) -> list:
+def application_means(proc, i: int) -> dict:
+    """Application ``i``'s (0-based) mean true coefficient ``mu_mean`` (the patch in it) and
+    mean true temperature ``T_mean``: where a rule folds an offset in to first order."""
+    return {"mu_mean": float(np.mean(np.asarray(proc.truth["mu"][i]))),
+            "T_mean": float(np.mean(np.asarray(proc.truth["temperature"][i])))}
+
+
+def _measured_row(effective, law_name, truth, levels, i, proc, names) -> list:
     """The truth as measured of application ``i`` for ``names`` (NaN without twin or rule)."""
-    if levels is None:
+    if levels is None or effective is None:
         return [np.nan] * len(names)
-    means = {"mu_mean": float(np.mean(np.asarray(proc.truth["mu"][i]))),
-             "T_mean": float(np.mean(np.asarray(proc.truth["temperature"][i])))}
-    p = as_measured(law_name, truth, levels, i, means)
+    p = effective(law_name, truth, levels["m"][i], levels["d"][i], levels["c"][i], application_means(proc, i))
     return [np.nan] * len(names) if p is None else [p[n] for n in names]
 
 
