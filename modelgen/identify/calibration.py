@@ -21,6 +21,18 @@ Two truths are compared:
   measurement error of one application; an offset that is constant within it cannot be
   told from a parameter, so it moves the target, not the scatter. Without model error and
   drift the two truths agree to the twin's noise.
+* ``measured`` (*the truth as measured*): the application's *effective* law, the
+  generator's parameters with the application's constant part of what the law does not
+  contain folded in (``effective`` of :func:`calibrate`: a law's rule, which names its
+  parameters and so lives with the benchmark, ``benchmarks/bench_fit_calibration.py``
+  ``EFFECTIVE_LAWS``). The model-error process multiplies the law's
+  coefficient by ``1 + patch`` and the COF and temperature sensors add slow drifts; a
+  constant factor ``1 + m`` and offset ``d`` on the coefficient, and an offset ``c`` on
+  the temperature, are for the shipped laws (up to the approximations the rules name) the
+  same law with other parameters. That is the friction
+  of that application as its data show it, which no fit can tell from the parameters; what
+  remains between it and ``target`` is the part that varies within the application (the
+  patch ramp and cycles, the drifts' slopes) and what the law cannot absorb.
 
 The per-cell numbers are :class:`Cell`; :func:`calibrate` runs one cell, ``
 benchmarks/bench_fit_calibration.py`` prints the table.
@@ -41,7 +53,8 @@ from .equation_error import EquationError
 from .fit import output_error_start
 from .least_squares import AlgebraicLeastSquares, OutputError
 
-__all__ = ["Generator", "Cell", "calibrate", "robust_sd", "applications", "TWIN_NOISE", "SENSOR_NOISE"]
+__all__ = ["Generator", "Cell", "calibrate", "robust_sd", "applications", "application_levels", "application_means",
+           "within_variant", "slow_misfit_covariance", "TWIN_NOISE", "SENSOR_NOISE"]
 
 #: factor on every white sensor noise of the noise-free twin
 TWIN_NOISE = 1e-3
@@ -98,6 +111,26 @@ def applications(proc) -> list:
             for i in range(proc.n_applications)]
 
 
+def application_levels(proc, twin) -> dict:
+    """Per application (0-based arrays): ``m`` the constant factor of the model-error process
+    on the coefficient (the least-squares ``m`` of ``mu_law (1 + patch) ~ mu_law (1 + m)``:
+    ``Σ mu_law² patch / Σ mu_law²``), ``d`` the mean COF sensor offset and ``c`` the mean
+    temperature sensor offset (both from the noise-free twin ``twin``: its measured minus its
+    true columns, sensor noise × :data:`TWIN_NOISE`; the drifts have their own random stream,
+    so they are the noisy procedure's), and ``m_within`` the standard deviation of the patch
+    within the application (what no constant folds in)."""
+    n = proc.n_applications
+    out = {k: np.zeros(n) for k in ("m", "d", "c", "m_within")}
+    for i in range(n):
+        law_mu = np.asarray(proc.truth["mu_law"][i], dtype=np.float64)
+        patch = np.asarray(proc.truth["patch"][i], dtype=np.float64)
+        out["m"][i] = np.sum(law_mu ** 2 * patch) / np.sum(law_mu ** 2)
+        out["m_within"][i] = np.std(patch)
+        out["d"][i] = np.mean(np.asarray(twin.measured["mu"][i]) - np.asarray(twin.truth["mu"][i]))
+        out["c"][i] = np.mean(np.asarray(twin.measured["temperature"][i]) - np.asarray(twin.truth["temperature"][i]))
+    return out
+
+
 def robust_sd(z: np.ndarray) -> float:
     """1.4826 × median absolute deviation from the median (the SD for normal z)."""
     z = np.asarray(z, dtype=np.float64)
@@ -138,24 +171,50 @@ class Cell:
     #: z against the truth of the parameters that applications *not* ok still report (finite
     #: value and standard error; partial pooling keeps them): (n_values,), pooled over parameters
     flagged_z: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: the truth as measured (``effective`` of :func:`calibrate`), (n, k); NaN without a rule or
+    #: there is no twin
+    measured: np.ndarray | None = None
+    #: per ok application: its constant factor m, COF offset d, temperature offset c and the
+    #: patch's standard deviation within it, (n, 4)
+    levels: np.ndarray | None = None
+    #: ``decompose``: per variant of the twin (:data:`WITHIN_VARIANTS`), |fit − measured| / se, (n, k)
+    gaps: dict = field(default_factory=dict)
+    #: ``slow_basis``: the standard errors with the residual's slow structure as an error
+    #: (:func:`slow_misfit_covariance`), (n, k)
+    se_slow: np.ndarray | None = None
 
-    def z(self, against: str = "target") -> np.ndarray:
-        ref = self.target if against == "target" else self.truth
+    def reference(self, against: str = "target") -> np.ndarray:
+        if against == "measured":
+            return self.measured if self.measured is not None else np.full_like(self.truth, np.nan)
+        return self.target if against == "target" else self.truth
+
+    def z(self, against: str = "target", slow: bool = False) -> np.ndarray:
+        ref = self.reference(against)
+        se = self.se_slow if slow else self.se
         with np.errstate(divide="ignore", invalid="ignore"):
-            return (self.estimate - ref) / self.se
+            return (self.estimate - ref) / se
 
-    def median_error(self) -> np.ndarray:
-        """Median |relative error| against the generator's truth (k,)."""
+    def median_error(self, against: str = "truth") -> np.ndarray:
+        """Median |relative error| against the generator's truth (or ``against``) (k,)."""
+        ref = self.reference(against)
         with np.errstate(divide="ignore", invalid="ignore"):
-            return np.nanmedian(np.abs(self.estimate / self.truth - 1.0), axis=0)
+            return np.nanmedian(np.abs(self.estimate / ref - 1.0), axis=0)
 
-    def sd_z(self, against: str = "target") -> np.ndarray:
-        return np.array([robust_sd(col) for col in self.z(against).T])
+    def gap(self, a: str = "target", b: str = "measured") -> np.ndarray:
+        """Median |a − b| in standard errors of the estimate, per parameter (k,): how far
+        the pseudo-true value lies from the truth as measured (what varies within an
+        application and what the effective law does not absorb)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            g = np.abs(self.reference(a) - self.reference(b)) / self.se
+        return np.array([np.nanmedian(col) if np.any(np.isfinite(col)) else np.nan for col in g.T])
 
-    def coverage(self, against: str = "target") -> np.ndarray:
+    def sd_z(self, against: str = "target", slow: bool = False) -> np.ndarray:
+        return np.array([robust_sd(col) for col in self.z(against, slow).T])
+
+    def coverage(self, against: str = "target", slow: bool = False) -> np.ndarray:
         """Share of 95 % intervals covering, over the applications whose z is finite (a
         missing target is no miss: :meth:`n_finite` says how many there are)."""
-        z = self.z(against)
+        z = self.z(against, slow)
         finite = np.isfinite(z)
         with np.errstate(invalid="ignore"):
             return np.sum((np.abs(z) <= 1.959964) & finite, axis=0) / np.sum(finite, axis=0)
@@ -180,7 +239,27 @@ def _fit(app, law, strategy: str, signals=None):
     start = None
     if law.library is not None and set(law.measured_states) == set(law.states):
         start = output_error_start(EquationError(law).fit(app, signals))
-    return OutputError(law, start=start).fit(app, signals)
+    return _output_error(law, strategy, start).fit(app, signals)
+
+
+#: strategy prefix of output error with a level trend of degree N per output
+#: (``output-error-trendN``, or per output ``output-error-trendmu=6,T_p=1``:
+#: :class:`.trend.TrendOutputError`)
+TREND = "output-error-trend"
+
+
+def _trend_degrees(text: str):
+    if "=" not in text:
+        return int(text)
+    return {k: int(v) for k, v in (part.split("=") for part in text.split(","))}
+
+
+def _output_error(law, strategy: str, start, weights=None):
+    if strategy.startswith(TREND):
+        from .trend import TrendOutputError
+
+        return TrendOutputError(law, start=start, weights=weights, degree=_trend_degrees(strategy[len(TREND):]))
+    return OutputError(law, start=start, weights=weights)
 
 
 class _TwinEquationError(EquationError):
@@ -207,7 +286,7 @@ def _twin_fit(still, law, strategy: str, noisy):
     if strategy == "algebraic":
         return AlgebraicLeastSquares(law).fit(still, signals)
     start = {k: v for k, v in noisy.params_.items() if np.isfinite(v)}
-    return OutputError(law, start=start, weights=getattr(noisy, "w_", None)).fit(still, signals)
+    return _output_error(law, strategy, start, getattr(noisy, "w_", None)).fit(still, signals)
 
 
 def _se(est, names) -> np.ndarray:
@@ -218,37 +297,178 @@ def _se(est, names) -> np.ndarray:
     return np.sqrt(np.abs(np.diag(np.asarray(cov)[np.ix_(idx, idx)])))
 
 
-def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, twin: bool = True) -> Cell:
+def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, twin: bool = True,
+              decompose: bool = False, slow_basis: int = 0, effective=None) -> Cell:
     """Fit every application of the procedures of ``seeds`` and (``twin``) of their
-    noise-free twins (without: the target is NaN)."""
+    noise-free twins (without: the target and the truth as measured are NaN).
+
+    ``effective(law_name, truth, m, d, c, means)``: the truth as measured — the law's
+    parameters with a constant factor ``1 + m`` and offset ``d`` on its coefficient and an
+    offset ``c`` on the temperature folded in (name -> value), None for a law without a
+    rule; ``means``: :func:`application_means`. Without it the truth as measured is NaN.
+
+    ``decompose``: also fit the twin's variants of :data:`WITHIN_VARIANTS` (how far each
+    part of the within-application variation moves the fit from the truth as measured);
+    ``slow_basis`` > 0: also the standard errors of :func:`slow_misfit_covariance` with
+    that many Legendre polynomials (output error only)."""
     law = prepare(law)
     names = tuple(p for p in law.params if p not in law.fixed and p not in law.shared)
-    rows = {"estimate": [], "se": [], "truth": [], "target": []}
+    rows = {k: [] for k in _ROWS}
+    gaps = {k: [] for k in WITHIN_VARIANTS} if decompose and twin else {}
     flagged = []
     n_fits = 0
     seeds = list(seeds)
     for seed in seeds:
         noisy = generator.generate(seed)
-        quiet = applications(generator.generate(seed, TWIN_NOISE)) if twin else [None] * noisy.n_applications
+        twin_proc = generator.generate(seed, TWIN_NOISE) if twin else None
+        quiet = applications(twin_proc) if twin else [None] * noisy.n_applications
+        context = (noisy, twin_proc, application_levels(noisy, twin_proc) if twin else None)
         for i, (app, still) in enumerate(zip(applications(noisy), quiet)):
             n_fits += 1
             est = _fit(app, law, strategy)
             if est.status_ != "ok":
                 flagged.extend(_reported_z(est, names, [float(np.asarray(noisy.params[n])[i]) for n in names]))
                 continue
-            target = [np.nan] * len(names)
-            if still is not None:
-                ref = _twin_fit(still, law, strategy, est)
-                target = [ref.params_[n] if ref.status_ == "ok" else np.nan for n in names]
-            rows["estimate"].append([est.params_[n] for n in names])
-            rows["se"].append(_se(est, names))
-            rows["truth"].append([float(np.asarray(noisy.params[n])[i]) for n in names])
-            rows["target"].append(target)
+            _append(rows, gaps, *_application_row(est, law, strategy, names, context, i, still, slow_basis,
+                                                  list(gaps), effective))
         if progress:
             progress(seed)
-    arrays = {k: np.array(v, dtype=np.float64).reshape(-1, len(names)) for k, v in rows.items()}
+    arrays = {k: np.array(v, dtype=np.float64).reshape(-1, 4 if k == "levels" else len(names))
+              for k, v in rows.items()}
     return Cell(law.name, strategy, generator.name, names, arrays["estimate"], arrays["se"], arrays["truth"],
-                arrays["target"], n_fits, len(seeds), np.array(flagged, dtype=np.float64))
+                arrays["target"], n_fits, len(seeds), np.array(flagged, dtype=np.float64), arrays["measured"],
+                arrays["levels"], {k: np.array(v, dtype=np.float64).reshape(-1, len(names)) for k, v in gaps.items()},
+                arrays["se_slow"] if slow_basis else None)
+
+
+_ROWS = ("estimate", "se", "truth", "target", "measured", "levels", "se_slow")
+
+
+def _append(rows: dict, gaps: dict, row: dict, gap: dict) -> None:
+    for k, v in row.items():
+        rows[k].append(v)
+    for k, v in gap.items():
+        gaps[k].append(v)
+
+
+def _application_row(est, law, strategy, names, context, i, still, slow_basis, variants,
+                     effective) -> tuple[dict, dict]:
+    """One ok application's row of :func:`calibrate` (``_ROWS``) and its ``variants``' gaps;
+    ``context``: (noisy procedure, twin procedure or None, application levels or None)."""
+    noisy, twin_proc, levels = context
+    nan = [np.nan] * len(names)
+    target = nan
+    if still is not None:
+        ref = _twin_fit(still, law, strategy, est)
+        target = [ref.params_[n] if ref.status_ == "ok" else np.nan for n in names]
+    truth = {n: float(np.asarray(v)[i]) for n, v in noisy.params.items()}
+    se = _se(est, names)
+    measured = _measured_row(effective, law.name, truth, levels, i, noisy, names)
+    row = {"estimate": [est.params_[n] for n in names], "se": se, "truth": [truth[n] for n in names],
+           "target": target, "measured": measured,
+           "levels": [levels[k][i] for k in ("m", "d", "c", "m_within")] if levels else [np.nan] * 4,
+           "se_slow": _slow_se(est, names, slow_basis) if slow_basis else nan}
+    gaps = {}
+    for variant in variants:
+        ref = _twin_fit(within_variant(variant, still, twin_proc, levels, i), law, strategy, est)
+        fitted = np.array([ref.params_[n] if ref.status_ == "ok" else np.nan for n in names])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gaps[variant] = np.abs(fitted - np.array(measured)) / se
+    return row, gaps
+
+
+#: variants of an application's noise-free twin, each keeping one part of what the law does
+#: not contain as it varies within the application and the rest at its constant level (m,
+#: d, c of :func:`application_levels`); a fit of each against the truth as measured says
+#: what that part does to the parameters
+WITHIN_VARIANTS = {
+    "constant": "patch, COF offset and temperature offset at their constant levels (the effective law's exactness)",
+    "patch": "the patch process as generated (its ramp between the memory levels and its cycles)",
+    "cof drift": "the COF sensor drift as generated (its slope within the application)",
+    "temperature drift": "the temperature sensor drift as generated (its slope within the application)",
+}
+
+
+def within_variant(variant: str, still, twin, levels, i: int):
+    """The twin application ``still`` (of procedure ``twin``)
+    with its COF and temperature rebuilt from the truth: every part at its constant level
+    except the one ``variant`` names (:data:`WITHIN_VARIANTS`), without sensor noise (the
+    drifts as the twin's measured minus true columns, its noise × :data:`TWIN_NOISE` in them)."""
+    law_mu = np.asarray(twin.truth["mu_law"][i], dtype=np.float64)
+    true_mu = np.asarray(twin.truth["mu"][i], dtype=np.float64)
+    true_t = np.asarray(twin.truth["temperature"][i], dtype=np.float64)
+    cof = np.asarray(twin.measured["mu"][i]) - true_mu                               # drift + twin noise
+    temp = np.asarray(twin.measured["temperature"][i]) - true_t
+    m, d, c = levels["m"][i], levels["d"][i], levels["c"][i]
+    mu = (true_mu if variant == "patch" else law_mu * (1.0 + m)) + (cof if variant == "cof drift" else d)
+    temperature = true_t + (temp if variant == "temperature drift" else c)
+    return dataclasses.replace(still, mu=mu, temperature=temperature)
+
+
+def slow_misfit_covariance(est, basis: int) -> np.ndarray | None:
+    """Candidate (not used by the fits): the covariance of an output-error fit's free
+    unknowns (its transformed parameters) with the residual's *slow* structure counted as a
+    random error — per output, ``basis`` Legendre polynomials of degree 1 … ``basis`` over
+    the application with independent coefficients of one variance ``s²``, estimated by the
+    method of moments from the residual's components on them, which the fit's own Jacobian
+    has not absorbed (``u = Bᵀr``, ``E uᵀu = σ² tr G + s² tr G²``, ``G = Bᵀ(I − P)B``, σ²
+    the white level from the residual's first differences). Adds ``s² H⁺ JᵀB BᵀJ H⁺`` to the
+    fit's covariance. None where the fit has no residual layout."""
+    from numpy.polynomial import legendre
+
+    sol = getattr(est, "solution_", None)
+    present = getattr(est, "present_", None)
+    if sol is None or present is None:
+        return None
+    J, r = np.asarray(sol.J, dtype=np.float64), np.asarray(sol.r, dtype=np.float64)
+    n_out = len(est.law.outputs)
+    t = np.linspace(-1.0, 1.0, r.size // n_out)
+    P = np.stack([legendre.legval(t, np.eye(basis + 1)[j]) for j in range(1, basis + 1)], axis=1) * present[:, None]
+    Hp = np.linalg.pinv(J.T @ J)
+    extra = np.zeros((J.shape[1], J.shape[1]))
+    for o in range(n_out):
+        B = np.zeros((r.size, basis))
+        B[o::n_out] = P
+        G = B.T @ (B - J @ (Hp @ (J.T @ B)))
+        u = B.T @ r
+        diff = np.diff(r[o::n_out][present])
+        white = (1.4826 * np.median(np.abs(diff - np.median(diff)))) ** 2 / 2.0
+        s2 = max(0.0, (u @ u - white * np.trace(G)) / np.trace(G @ G))
+        JB = J.T @ B
+        extra += s2 * Hp @ JB @ JB.T @ Hp
+    return extra
+
+
+def _slow_se(est, names, basis: int) -> list:
+    """Standard errors of ``names`` with :func:`slow_misfit_covariance` added (NaN without)."""
+    extra = slow_misfit_covariance(est, basis) if est.covariance_ is not None else None
+    if extra is None:
+        return [np.nan] * len(names)
+    free = list(est.transform_.names)
+    k = len(free)
+    factor = est.transform_.jacobian_factor(est.solution_.theta[:k])
+    extra = extra[:k, :k] * factor[:, None] * factor[None, :]
+    cov = np.asarray(est.covariance_)
+    out = []
+    for n in names:
+        i, j = est.law.params.index(n), free.index(n)
+        out.append(float(np.sqrt(abs(cov[i, i]) + extra[j, j])))
+    return out
+
+
+def application_means(proc, i: int) -> dict:
+    """Application ``i``'s (0-based) mean true coefficient ``mu_mean`` (the patch in it) and
+    mean true temperature ``T_mean``: where a rule folds an offset in to first order."""
+    return {"mu_mean": float(np.mean(np.asarray(proc.truth["mu"][i]))),
+            "T_mean": float(np.mean(np.asarray(proc.truth["temperature"][i])))}
+
+
+def _measured_row(effective, law_name, truth, levels, i, proc, names) -> list:
+    """The truth as measured of application ``i`` for ``names`` (NaN without twin or rule)."""
+    if levels is None or effective is None:
+        return [np.nan] * len(names)
+    p = effective(law_name, truth, levels["m"][i], levels["d"][i], levels["c"][i], application_means(proc, i))
+    return [np.nan] * len(names) if p is None else [p[n] for n in names]
 
 
 def _reported_z(est, names, truth) -> list:

@@ -1,0 +1,94 @@
+"""Output error with a slow level trend per output: the effective law of one application.
+
+A friction level that moves slowly *within* one application — a pad memory that goes from
+its value at the start of the application to another at its end, a drifting COF or
+temperature sensor — is not part of any friction law, and an output-error fit absorbs what
+of it resembles the law's own response into the law's parameters (on velocity steps
+rate-and-state ``b`` and ``D_c``; on a brake schedule the Ostermeyer ``alpha``, ``beta``,
+``gamma`` and ``delta``). The part it absorbs leaves no trace in the residual (the residual
+is orthogonal to the Jacobian at the solution), so no standard error computed from the
+residual can contain it.
+
+:class:`TrendOutputError` fits, beside the law, per output a trend
+``sum_{j=1..degree} c_j P_j(t)`` (Legendre polynomials of degree 1 … ``degree`` over the
+application's comparison grid, without the constant: the application's mean level stays in
+the law's parameters, which then describe its *effective law*). The trend's coefficients
+are nuisance unknowns: the parameters' covariance is the same sandwich as output error's
+(:func:`.covariance.noise_meat`), marginal over them, so a parameter that the data cannot
+tell from a slow trend gets the standard error that ambiguity deserves. Without a trend in
+the data the estimate is the law's own, at the price of that ambiguity (wider intervals).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.polynomial import legendre
+
+from .least_squares import OutputError
+
+__all__ = ["TrendOutputError", "trend_basis"]
+
+
+def trend_basis(n: int, degree: int) -> np.ndarray:
+    """(n, degree): Legendre polynomials of degree 1 … ``degree`` on n equally spaced nodes
+    of [-1, 1]."""
+    t = np.linspace(-1.0, 1.0, n) if n > 1 else np.zeros(1)
+    return np.stack([legendre.legval(t, np.eye(degree + 1)[j]) for j in range(1, degree + 1)], axis=1)
+
+
+class TrendOutputError(OutputError):
+    """Output error with a level trend of ``degree`` Legendre polynomials per output
+    (module docstring; ``degree``: one for every output, or output -> degree, 0 for none);
+    ``trend_`` after a fit: output -> (n_nodes,) the fitted trend."""
+
+    strategy = "output-error"
+
+    def __init__(self, law, options=None, start: dict | None = None, weights=None, degree=1):
+        super().__init__(law, options, start, weights)
+        outputs = list(law.outputs) if hasattr(law, "outputs") else []
+        degrees = dict(degree) if isinstance(degree, dict) else {name: int(degree) for name in outputs}
+        unknown = sorted(set(degrees) - set(outputs)) if outputs else []
+        if unknown or any(d < 0 for d in degrees.values()) or not any(degrees.values()):
+            raise ValueError(f"trend degrees {degrees}: per output of {outputs}, >= 0, one at least >= 1")
+        #: output -> degree of its trend (0: none)
+        self.degree = degrees
+
+    def _n_law(self) -> int:
+        return len(self.transform_.names) + self.n_free_states_
+
+    def _degrees(self) -> list:
+        return [self.degree.get(name, 0) for name in self.law.outputs]
+
+    def _extra0(self) -> np.ndarray:
+        top = max(self._degrees())
+        self.basis_ = trend_basis(self.nodes_.size, top)
+        return np.concatenate([super()._extra0(), np.zeros(sum(self._degrees()))])
+
+    def _trend_columns(self, m: int) -> np.ndarray:
+        n_out = len(self.law.outputs)
+        T = np.zeros((m, sum(self._degrees())))
+        j = 0
+        for o, d in enumerate(self._degrees()):
+            T[o::n_out, j:j + d] = self.basis_[:, :d] * self.W_[o][:, None]   # rows of output o
+            j += d
+        return T
+
+    def _residual(self, theta, shift=None):
+        n = self._n_law()
+        r, J = super()._residual(theta[:n], shift)
+        T = self._trend_columns(r.size)
+        return r + T @ np.asarray(theta[n:], dtype=np.float64), np.hstack([J, T])
+
+    def _z0(self):
+        if not self.n_free_states_:
+            return np.zeros(0)
+        k = len(self.transform_.names)
+        return self.solution_.theta[k:k + self.n_free_states_]
+
+    def _finish(self, signals):
+        super()._finish(signals)
+        if self.solution_ is not None:
+            c, j, self.trend_ = self.solution_.theta[self._n_law():], 0, {}
+            for name, d in zip(self.law.outputs, self._degrees()):
+                self.trend_[name] = self.basis_[:, :d] @ c[j:j + d]
+                j += d
