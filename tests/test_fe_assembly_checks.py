@@ -157,3 +157,17 @@ def test_sensitivity_to_an_assumed_parameter_gives_p_stable_per_value(tmp_path):
     assert table[1]["p_stable"] > table[2]["p_stable"]
     with pytest.raises(UserError, match="sensitivity 'nope': not a mechanics parameter"):
         FEStability(model, FEStudyOptions(sensitivity={"nope": [1.0]})).sensitivity_values()
+
+
+def test_a_negative_mass_is_named_and_never_read_as_a_divergence(tmp_path, capsys):
+    """m3 < 0 makes the assembled M indefinite: its eigenvalues would show a real, positive
+    root (a 'divergence') that is the sign of the mass, not of the brake."""
+    path = tiny(tmp_path)
+    err = cea_error(capsys, path, "--set", "m3=-1")
+    assert ("assembly.M: the mass matrix has a negative diagonal entry (-1 at DOF 3, 1-based) at m3=-1, c3=0.1, "
+            "k3=4, mu=") in err
+    model = modelgen.load_model(path)
+    valid, reason = model.evaluator().validity({"m3": [1.0, -1.0, 0.5]})
+    assert valid.tolist() == [True, False, True] and "negative diagonal entry" in reason[1]
+    top = model.evaluator().max_real({"m3": [1.0, -1.0]})
+    assert np.isfinite(top[0]) and np.isnan(top[1])

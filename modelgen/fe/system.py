@@ -318,6 +318,9 @@ class _TermChecks:
                 cols.append(support if where != "friction.force" else np.zeros(n, dtype=bool))
         self.rows = np.array(rows).reshape(len(rows), n)
         self.cols = np.array(cols).reshape(len(cols), n)
+        self.mass_terms = np.flatnonzero([where == "assembly.M" for where, _ in system.term_names])
+        self.mass_diagonals = np.array([system.matrices[system.term_names[k][1]].diagonal()
+                                        for k in self.mass_terms]).reshape(len(self.mass_terms), n)
 
     def at(self, pm: np.ndarray, mu: np.ndarray, j: int, names=None) -> str:
         """``"Omega=1e+200, mu=0.4"``: the parameters (all, or ``names``) of set ``j``."""
@@ -362,8 +365,30 @@ class _TermChecks:
                       f"{self.at(pm, mu, j, self.uses[k])}")
         for key in ("M", "D", "K"):
             self._overflow(out, pm, mu, coefficients, finite, reach, key)
+        self._negative_mass(out, pm, mu, coefficients)
         self._singular(out, pm, mu, coefficients)
         return out
+
+    def _negative_mass(self, out: list[str], pm: np.ndarray, mu: np.ndarray, coefficients: np.ndarray) -> None:
+        """Fill ``out[j]`` (where still "") for sets whose assembled M has a negative diagonal
+        entry: a mass matrix is positive semi-definite, so the model (a sign or a unit of a term)
+        is wrong there, and its eigenvalues would read as a divergence of the brake (one check
+        per distinct row of M's coefficients)."""
+        if not self.mass_terms.size:
+            return
+        rows = coefficients[self.mass_terms].T
+        finite = np.isfinite(rows).all(axis=1)
+        unique, inverse = np.unique(rows[finite], axis=0, return_inverse=True)
+        with np.errstate(all="ignore"):
+            diagonals = unique @ self.mass_diagonals
+        negative = diagonals.min(axis=1, initial=0.0) < 0
+        for j, u in zip(np.flatnonzero(finite), np.asarray(inverse).reshape(-1)):
+            if out[j] or not negative[u]:
+                continue
+            dof = int(np.argmin(diagonals[u]))
+            out[j] = (f"assembly.M: the mass matrix has a negative diagonal entry ({diagonals[u, dof]:.6g} at DOF "
+                      f"{dof + 1}, 1-based) at {self.at(pm, mu, j)}: a mass matrix is positive semi-definite, so a "
+                      "term's sign or unit is wrong (its eigenvalues would read as a divergence, not as squeal)")
 
     def _overflow(self, out: list[str], pm: np.ndarray, mu: np.ndarray, coefficients: np.ndarray,
                   finite: np.ndarray, reach: np.ndarray, key: str) -> None:
