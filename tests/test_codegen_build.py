@@ -94,3 +94,69 @@ def test_library_name_depends_on_flags_and_source(tmp_path, monkeypatch):
     assert build.library_path("a", [src], ("-O1",)) != one
     src.write_text("double f(double x) { return 3 * x; }\n")
     assert build.library_path("a", [src], ("-O2",)) != one
+
+
+def _counting_compiles(monkeypatch) -> list:
+    calls = []
+    real = build._compile
+
+    def counted(sources, include, flags, target, *args, **kwargs):
+        calls.append(target.name)
+        return real(sources, include, flags, target, *args, **kwargs)
+
+    monkeypatch.setattr(build, "_compile", counted)
+    return calls
+
+
+def test_a_shared_source_is_compiled_once_and_linked_into_each_library(tmp_path, monkeypatch):
+    monkeypatch.setenv("MODELGEN_CACHE_DIR", str(tmp_path / "cache"))
+    calls = _counting_compiles(monkeypatch)
+    (tmp_path / "k.c").write_text("double twice(double x) { return 2.0 * x; }\n")
+    (tmp_path / "a.c").write_text("double twice(double);\ndouble fa(double x) { return twice(x) + 1.0; }\n")
+    (tmp_path / "b.c").write_text("double twice(double);\ndouble fb(double x) { return twice(x) - 1.0; }\n")
+    import ctypes
+
+    values = {}
+    for name in ("a", "b"):
+        path = build.build(name, [tmp_path / f"{name}.c"], shared=[tmp_path / "k.c"])
+        fn = build.declare(build.load(path), f"f{name}", [ctypes.c_double], ctypes.c_double)
+        values[name] = fn(3.0)
+    assert values == {"a": 7.0, "b": 5.0}
+    objects = [c for c in calls if c.endswith(".o")]
+    assert len(objects) == 1 and objects[0].startswith("k-")          # the kernel once, not per library
+    assert sorted(c.split("-")[0] for c in calls) == ["a", "b", "k"]
+    assert build.build("a", [tmp_path / "a.c"], shared=[tmp_path / "k.c"]) and len(calls) == 3   # all cached
+    # a corrupt cached object is rebuilt with a warning, never linked
+    obj = next((tmp_path / "cache" / "lib").glob("k-*.o"))
+    obj.write_bytes(b"garbage")
+    (tmp_path / "a.c").write_text("double twice(double);\ndouble fa(double x) { return twice(x) + 2.0; }\n")
+    with pytest.warns(RuntimeWarning, match="is corrupt"):
+        path = build.build("a", [tmp_path / "a.c"], shared=[tmp_path / "k.c"])
+    assert build.declare(build.load(path), "fa", [ctypes.c_double], ctypes.c_double)(3.0) == 8.0
+    assert build.verify(obj) == ""
+
+
+def test_a_prefetched_build_is_waited_for_and_not_compiled_again(tmp_path, monkeypatch):
+    monkeypatch.setenv("MODELGEN_CACHE_DIR", str(tmp_path / "cache"))
+    calls = _counting_compiles(monkeypatch)
+    src = tmp_path / "p.c"
+    src.write_text("double f(double x) { return x + 1.0; }\n")
+    build.prefetch("p", [src])
+    build.prefetch("p", [src])            # started once
+    path = build.build("p", [src])
+    assert path.is_file() and build.verify(path) == "" and len(calls) == 1
+    assert build._PENDING == {}
+
+
+def test_a_failed_prefetch_raises_in_the_build_that_waits(fresh_cache, monkeypatch):
+    fake = fresh_cache / "fakecc"
+    fake.write_text("#!/bin/sh\nif [ \"$1\" = --version ]; then echo fakecc 2.0; exit 0; fi\n"
+                    "echo 'fakecc: error: refused in the background' >&2\nexit 1\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("CC", str(fake))
+    monkeypatch.setenv("MODELGEN_CACHE_DIR", str(fresh_cache / "cache"))
+    src = fresh_cache / "q.c"
+    src.write_text("double f(double x) { return x; }\n")
+    build.prefetch("q", [src])
+    with pytest.raises(BuildError, match="refused in the background"):
+        build.build("q", [src])

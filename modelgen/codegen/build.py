@@ -12,10 +12,24 @@ never loaded; so is one that fails to load or lacks an entry point (:func:`load_
 
 The compiler is ``$CC`` (default ``cc``); OpenMP is used when the compiler accepts
 ``-fopenmp`` and silently dropped otherwise.
+
+A source every model library links (the eigen kernel ``csrc/mg_eig.c``) is passed as
+``shared``: it is compiled once into a cached object file (``<name>-<hash>.o``, keyed and
+recorded like a library) and linked into each library, instead of being compiled again
+for every model. Each translation unit is compiled with the same flags either way, so the
+machine code is the same.
+
+:func:`prefetch` starts a build in a background thread: the compiler is a subprocess, so
+the caller goes on with Python work (a symbolic derivation, reading data) while it runs,
+and several libraries compile side by side on a multi-core machine. The next
+:func:`build` of that library waits for it instead of compiling again; a failed
+background build is simply repeated in the caller, which then raises its error.
 """
 
 from __future__ import annotations
 
+import concurrent.futures
+import contextlib
 import ctypes
 import functools
 import hashlib
@@ -24,6 +38,7 @@ import platform
 import shlex
 import subprocess
 import sys
+import threading
 import warnings
 from pathlib import Path
 
@@ -52,8 +67,10 @@ def _compiler_version(command: tuple[str, ...]) -> str:
     return result.stdout + result.stderr
 
 
-def library_path(name: str, sources: list[Path], flags: tuple[str, ...], include: list[Path] = ()) -> Path:
-    """Cache path of the library built from ``sources`` (headers in their folders count too)."""
+def library_path(name: str, sources: list[Path], flags: tuple[str, ...], include: list[Path] = (),
+                 suffix: str | None = None) -> Path:
+    """Cache path of the library built from ``sources`` (headers in their folders count too);
+    ``suffix`` (e.g. ``".o"``) instead of the platform's shared-library suffix."""
     command = tuple(compiler())
     digest = hashlib.sha256()
     for part in (*command, _compiler_version(command), *flags, platform.machine(), sys.platform):
@@ -62,7 +79,7 @@ def library_path(name: str, sources: list[Path], flags: tuple[str, ...], include
     for source in sorted(_inputs(sources, include)):
         digest.update(source.name.encode())
         digest.update(source.read_bytes())
-    suffix = ".dll" if sys.platform == "win32" else ".so"
+    suffix = suffix or (".dll" if sys.platform == "win32" else ".so")
     return paths.cache_dir() / "lib" / f"{name}-{digest.hexdigest()[:20]}{suffix}"
 
 
@@ -96,9 +113,10 @@ def verify(library: Path) -> str:
     return "" if actual == recorded else "size or sha256 differs from its record"
 
 
-def _compile(sources: list[Path], include: list[Path], flags: tuple[str, ...], target: Path) -> None:
+def _compile(sources: list[Path], include: list[Path], flags: tuple[str, ...], target: Path,
+             libs: tuple[str, ...] = LIBS) -> None:
     with atomic_path(target, fsync=False) as tmp:
-        args = [*compiler(), *flags, *[f"-I{p}" for p in include], *map(str, sources), "-o", str(tmp), *LIBS]
+        args = [*compiler(), *flags, *[f"-I{p}" for p in include], *map(str, sources), "-o", str(tmp), *libs]
         try:
             result = subprocess.run(args, capture_output=True, text=True, timeout=300)
         except (OSError, subprocess.SubprocessError) as exc:
@@ -121,39 +139,104 @@ def discard(library: Path, why: str) -> None:
             raise BuildError(f"cannot remove the corrupt cached library {path}: {exc.strerror}") from None
 
 
-def build(name: str, sources: list[Path], include: list[Path] = ()) -> Path:
+def build(name: str, sources: list[Path], include: list[Path] = (), shared: list[Path] = ()) -> Path:
     """Compile ``sources`` into a cached shared library and return its absolute path.
 
-    A cached library that fails :func:`verify` is rebuilt (with a warning). Tries with
-    OpenMP first, then without. Raises :class:`BuildError` (with the compiler's
-    message) when no compiler is usable or both attempts fail.
+    ``shared``: further sources compiled once into cached object files and linked in (see
+    the module's text). A cached library or object that fails :func:`verify` is rebuilt
+    (with a warning). Tries with OpenMP first, then without. Raises :class:`BuildError`
+    (with the compiler's message) when no compiler is usable or both attempts fail. A
+    build of the same library started by :func:`prefetch` is waited for first.
     """
     sources = [Path(s).resolve() for s in sources]
     include = [Path(p).resolve() for p in include]
+    shared = [Path(s).resolve() for s in shared]
+    with _LOCK:
+        pending = _PENDING.pop(_key(name, sources, include, shared), None)
+    if pending is not None:
+        with contextlib.suppress(Exception):   # its error, if any, is raised by the build below
+            pending.result()
+    return _build_now(name, sources, include, shared)
+
+
+def _build_now(name: str, sources, include, shared) -> Path:
+    sources, include, shared = list(sources), list(include), list(shared)
     errors = []
     for flags in (BASE_FLAGS + OPENMP_FLAGS, BASE_FLAGS):
-        target = library_path(name, sources, flags, include)
-        if target.is_file():
-            why = verify(target)
-            if not why:
-                return target
-            discard(target, why)
+        target = library_path(name, sources + shared, flags, include)
         try:
-            _compile(sources, include, flags, target)
+            with _target_lock(target):
+                if _cached(target):
+                    return target
+                objects = [_object(source, include, flags) for source in shared]
+                _compile(sources + objects, include, flags, target)
             return target
         except BuildError as exc:
             errors.append(str(exc))
     raise BuildError(errors[-1] if len(set(errors)) == 1 else "\n".join(errors))
 
 
-def load_checked(name: str, sources: list[Path], include: list[Path], symbols: dict[str, list]):
+def _cached(target: Path) -> bool:
+    """True when ``target`` is in the cache and verifies; a corrupt one is discarded (warned)."""
+    if not target.is_file():
+        return False
+    why = verify(target)
+    if not why:
+        return True
+    discard(target, why)
+    return False
+
+
+def _object(source: Path, include: list[Path], flags: tuple[str, ...]) -> Path:
+    """The cached object file of one shared ``source``, compiled with a library's ``flags``."""
+    flags = (*(f for f in flags if f != "-shared"), "-c")
+    target = library_path(source.stem, [source], flags, include, suffix=".o")
+    with _target_lock(target):
+        if not _cached(target):
+            _compile([source], include, flags, target, libs=())
+    return target
+
+
+#: background builds by (name, sources, include, shared), see :func:`prefetch`
+_PENDING: dict[tuple, concurrent.futures.Future] = {}
+_LOCK = threading.Lock()
+_TARGET_LOCKS: dict[Path, threading.Lock] = {}
+_POOL: list = []
+
+
+def _key(name: str, sources, include, shared) -> tuple:
+    return (name, *(tuple(Path(p).resolve() for p in group) for group in (sources, include, shared)))
+
+
+def _target_lock(target: Path) -> threading.Lock:
+    """One lock per cache file: two threads of this process never compile the same file at
+    once (processes need no lock: each compiles to its own temporary file)."""
+    with _LOCK:
+        return _TARGET_LOCKS.setdefault(target, threading.Lock())
+
+
+def prefetch(name: str, sources: list[Path], include: list[Path] = (), shared: list[Path] = ()) -> None:
+    """Start :func:`build` of this library in a background thread (at most two compilers at
+    once) unless it is started already; the next :func:`build` with the same arguments
+    waits for it. Nothing is raised here."""
+    key = _key(name, sources, include, shared)
+    with _LOCK:
+        if key in _PENDING:
+            return
+        if not _POOL:
+            _POOL.append(concurrent.futures.ThreadPoolExecutor(max_workers=2, thread_name_prefix="modelgen-cc"))
+        _PENDING[key] = _POOL[0].submit(_build_now, *key)
+
+
+def load_checked(name: str, sources: list[Path], include: list[Path], symbols: dict[str, list],
+                 shared: list[Path] = ()):
     """Build (or find) and load a library and declare ``symbols`` (name -> argtypes).
 
     A library that verifies but still fails to load or lacks a symbol is discarded and
     built once more. Returns ``(path, lib, functions)``.
     """
     for attempt in (1, 2):
-        path = build(name, sources, include)
+        path = build(name, sources, include, shared)
         try:
             lib = load(path)
             return path, lib, {symbol: declare(lib, symbol, argtypes) for symbol, argtypes in symbols.items()}
@@ -198,3 +281,12 @@ def kernel() -> ctypes.CDLL:
     declare(lib, "mg_get_threads", [], _INT)
     declare(lib, "mg_lanes", [], _INT)
     return lib
+
+
+def prefetch_kernels() -> None:
+    """Start compiling, in the background, the small kernels a study loads later: ``mg_band``
+    (the banded solves of :mod:`modelgen.identify.tvr`) and ``mg_law`` (the exact steps of
+    :mod:`modelgen.lawsim.exponential`), with the arguments those modules build them with."""
+    csrc = paths.csrc_dir()
+    for name in ("mg_band", "mg_law"):
+        prefetch(name, [csrc / f"{name}.c"], [csrc])

@@ -139,9 +139,30 @@ class CLibrary:
         # (math.h) cannot shadow it; the generated header is found beside its source
         interface = get_backend("c").interface     # the description the header is rendered from
         symbols = {f"{prefix}_{f.name}": f.argtypes() for f in interface}
-        self.path, self.lib, functions = build.load_checked(
-            render.c_identifier(name), [folder / f"{name}.c", csrc / "mg_eig.c"], [csrc], symbols)
+        self.path, self.lib, functions = build.load_checked(*_build_arguments(folder, name), symbols,
+                                                            shared=[csrc / "mg_eig.c"])
         self.fn = {f.name: functions[f"{prefix}_{f.name}"] for f in interface}
+
+
+def _build_arguments(folder: Path, name: str) -> tuple:
+    """``(library name, sources, include folders)`` of a model's C library: its generated
+    source; the eigen kernel (``csrc/mg_eig.c``) is linked in as a shared object."""
+    return render.c_identifier(name), [folder / f"{name}.c"], [paths.csrc_dir()]
+
+
+def prefetch_library(model, backend: str = "auto") -> None:
+    """Start compiling the model's C library in the background (:func:`.build.prefetch`)
+    when ``backend`` uses it, so the compiler runs while the caller derives or reads data;
+    :func:`make_evaluator` then waits for it. Problems are left for that call to report."""
+    from . import build
+
+    if backend not in ("auto", "c"):
+        return
+    try:
+        folder = generated_location(model)
+    except Exception:  # noqa: BLE001 - make_evaluator reports it
+        return
+    build.prefetch(*_build_arguments(folder, model.name), shared=[paths.csrc_dir() / "mg_eig.c"])
 
 
 def _ptr(array: np.ndarray) -> int:
