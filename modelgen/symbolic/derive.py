@@ -775,7 +775,9 @@ def _low_degree_roots(pending, remaining, to_eq):
         degrees = [sp.Poly(f, u).degree() for f in factors]
         if not factors or max(degrees) > 2:
             return [], [], ""
-        pairs = [(f.xreplace(back), root.xreplace(back)) for f in factors for root in sp.solve(f, u)]
+        # the factors have degree <= 2: their roots need no simplify pass (the roots are _tidy'd later)
+        pairs = [(f.xreplace(back), root.xreplace(back)) for f in factors
+                 for root in sp.solve(f, u, simplify=False)]
     except (TypeError, ValueError, NotImplementedError, sp.PolynomialError):
         return [], [], ""
     note = (f"the steady state reduces to a polynomial of degree {max(degrees)} in {to_eq.get(u, u)}; the other "
@@ -887,7 +889,7 @@ def _real_values(solution: dict, defaults: dict) -> dict | None:
     ok = True
     for unknown, expr in solution.items():
         try:
-            value = complex(sp.N(expr.subs(defaults)))
+            value = complex(sp.N(expr.xreplace(defaults)))   # numbers for symbols: no subs machinery
         except (TypeError, ValueError, ZeroDivisionError):
             value = complex(float("nan"))
         if not (math.isfinite(value.real) and abs(value.imag) <= 1e-12 * max(1.0, abs(value.real))):
