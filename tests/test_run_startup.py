@@ -66,6 +66,27 @@ def test_a_failed_prefetch_is_made_here(monkeypatch, tmp_path):
     assert calls == [final] and synth._PENDING == []
 
 
+def test_without_a_worker_to_spare_the_procedure_is_made_in_a_process_of_its_own(monkeypatch, tmp_path):
+    calls = []
+    final = _isolated(monkeypatch, tmp_path, calls)
+    started = []
+    with concurrent.futures.ThreadPoolExecutor(1) as other:
+        monkeypatch.setattr(synth, "_own_worker", lambda fn: started.append(fn) or other.submit(fn))
+        synth.prefetch_default_procedure(lambda fn: None)      # the in-process executor's answer
+        assert len(started) == 1
+        assert synth.default_procedure() == final
+    assert calls == [final] and synth._PENDING == []
+
+
+def test_the_own_worker_is_another_process_that_returns_the_result():
+    import os
+
+    future = synth._own_worker(os.getpid)
+    assert future is not None
+    pid = future.result(timeout=120)
+    assert isinstance(pid, int) and pid != os.getpid()
+
+
 def test_stage_callbacks_run_once_after_the_stage_and_not_after_an_error():
     stages = Stages(quiet=True)
     seen = []

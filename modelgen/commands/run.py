@@ -133,17 +133,19 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     inputs = [("--data", d) for d in given_data] + [("--models", given) for given in plan.workspace.sources]
     # local fit workers start now (imports; the built-in procedure if the cache lacks it) while this
     # process reads the data, the figure workers once the fits are done (the statistics that follow
-    # run in this process); with the fits in this process or on a cluster, the figure workers start
-    # at once, one after the other, and use the other core meanwhile. With figures in the figure
-    # cache they start only for the first figure that is not there.
+    # run in this process); with the fits in this process or on a cluster, the built-in procedure
+    # (when the cache lacks it) is made in a process of its own meanwhile, and the figure workers
+    # start once the data are read (until then a cold cache's compilers, derivations and that
+    # process need both cores), one after the other, and use the other core during the fits.
+    # With figures in the figure cache they start only for the first figure that is not there.
     with StagedFolder(out_dir, "run", inputs=inputs) as staging, FigurePool(start=False) as figure_pool:
         with make_executor(workers=workers, scheduler=address, timeout=scheduler_timeout) as executor:
             if executor.kind == "processes":
                 stages.after("identification", figure_pool.start_unless_cached)
             else:
-                figure_pool.start_unless_cached()
+                stages.after("data", figure_pool.start_unless_cached)
             if data is None:   # the built-in procedure, when not cached: made in a worker meanwhile
-                prefetch_default_procedure(executor.submit)
+                prefetch_default_procedure(executor.submit, reading)
             executor.warm(warm_worker)
             prefetch_figures(stages, figure_pool)
             result = run_plan(plan, data, column_map, executor, stages)

@@ -26,7 +26,7 @@ everything else identical.
 from __future__ import annotations
 
 import contextlib
-
+import functools
 import json
 import math
 from dataclasses import dataclass
@@ -843,14 +843,52 @@ def default_procedure() -> Path:
 _PENDING: list = []
 
 
-def prefetch_default_procedure(submit) -> None:
-    """Start generating the default procedure through ``submit(fn) -> future | None`` (a
-    worker process, e.g. :meth:`~modelgen.runtime.executor.Executor.submit`) when the cache
-    does not hold it, so it is made while this process derives and compiles the models."""
-    if not _ready(_default_path()):
-        future = submit(default_procedure)
-        if future is not None:
-            _PENDING.append(future)
+def prefetch_default_procedure(submit, options=None) -> None:
+    """Start generating the default procedure when the cache does not hold it, so it is made
+    while this process derives and compiles the models: through ``submit(fn) -> future |
+    None`` (a worker process, e.g. :meth:`~modelgen.runtime.executor.Executor.submit`), or,
+    where that has no worker to spare (None: the study runs in this process, or on a
+    cluster), in one process of its own that exits when done. The worker also validates
+    the new file and caches its index for the read ``options`` the study opens it with
+    (:class:`~modelgen.data.options.ReadOptions`, None: the defaults), so that reading is
+    not repeated here either."""
+    if _ready(_default_path()):
+        return
+    job = functools.partial(_made_and_indexed, options)
+    future = submit(job)
+    if future is None:
+        future = _own_worker(job)
+    if future is not None:
+        _PENDING.append(future)
+
+
+def _made_and_indexed(options=None) -> Path:
+    """:func:`default_procedure`, then its validated index in the cache (what the study's
+    :func:`~modelgen.data.read.open_procedure` then reads instead of validating again)."""
+    path = default_procedure()
+    with contextlib.suppress(Exception):   # the study's own reading reports any problem
+        from .read import open_procedure
+
+        open_procedure(path, None, options)
+    return path
+
+
+def _own_worker(fn):
+    """``fn()`` started in a new spawned process (a future), or None where none starts; the
+    process exits when ``fn`` returns, or when this process is gone."""
+    import concurrent.futures
+    import multiprocessing
+
+    from ..runtime.orphans import exit_with_parent
+
+    try:
+        pool = concurrent.futures.ProcessPoolExecutor(
+            max_workers=1, mp_context=multiprocessing.get_context("spawn"), initializer=exit_with_parent)
+        future = pool.submit(fn)
+        pool.shutdown(wait=False)
+    except (OSError, RuntimeError):
+        return None
+    return future
 
 
 def _ready(final: Path) -> bool:
