@@ -33,6 +33,7 @@ applications <= 1 GB. Usage::
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import statistics
@@ -75,8 +76,9 @@ def run_once(python: str, cache: Path, out: Path, data: Path | None = None) -> d
     if os.waitstatus_to_exitcode(status) != 0:
         raise SystemExit(f"{' '.join(cmd)} failed with status {os.waitstatus_to_exitcode(status)}")
     summary = json.loads((out / "summary.json").read_text())
+    applications = hashlib.sha256((out / "applications.csv").read_bytes()).hexdigest()
     return {"wall": wall, "cpu": usage.ru_utime + usage.ru_stime, "rss_mb": usage.ru_maxrss / 1024.0,
-            "summary": summary}
+            "summary": summary, "applications": applications}
 
 
 def fit_once(python: str, cache: Path, out: Path) -> dict:
@@ -166,11 +168,12 @@ def _verdicts(runs: dict, scaled: dict | None, scale: int) -> None:
         p = res["p_stable"]
         print(f"{model}: P(stable) {p['nominal']:.4f} [{p['min']:.4f}, {p['max']:.4f}], "
               f"{res['n_applications']} used, {res['n_failed']} excluded")
-    if "baseline" in runs:
-        same = all(json.dumps(a["summary"]["results"], sort_keys=True) == json.dumps(b["summary"]["results"],
-                                                                                     sort_keys=True)
-                   for a, b in zip(runs["current"]["warm"], runs["baseline"]["warm"]))
-        print(f"results (summary.json 'results') identical to the baseline's: {same}")
+    every = [r for impl in runs.values() for kind in impl.values() for r in kind]
+    results = {json.dumps(r["summary"]["results"], sort_keys=True) for r in every}
+    tables = {r["applications"] for r in every}
+    print(f"results (summary.json 'results') and applications.csv identical over all {len(every)} runs "
+          f"(cold and warm{', both implementations' if 'baseline' in runs else ''}): "
+          f"{len(results) == 1} and {len(tables) == 1}")
 
 
 def _cold_runs(parser, args) -> int:

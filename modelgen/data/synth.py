@@ -607,10 +607,33 @@ def _table(columns: dict, names, types, metadata):
         if isinstance(values, pa.Array):
             arrays.append(values)
             continue
-        typ = types.get(name)
-        arrays.append(pa.array(np.ascontiguousarray(values), type=typ))
+        arrays.append(_arrow(values, types.get(name)))
     fields = [pa.field(n, a.type) for n, a in zip(names, arrays)]
     return pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=metadata))
+
+
+def _arrow(values, typ=None):
+    """A NumPy column as an Arrow array of type ``typ`` (None: the array's own) over the same
+    buffer. For numbers this is what ``pa.array`` makes, without its check for pandas objects,
+    which imports pandas (0.17 s of making the built-in procedure)."""
+    import pyarrow as pa
+
+    values = np.ascontiguousarray(values)
+    if typ is not None:
+        values = values.astype(typ.to_pandas_dtype(), copy=False)
+    if values.ndim != 1 or values.dtype.kind not in "iuf":
+        return pa.array(values, type=typ)
+    return pa.Array.from_buffers(pa.from_numpy_dtype(values.dtype), len(values), [None, pa.py_buffer(values)])
+
+
+def _strings(labels) -> object:
+    """Text labels as an Arrow string array, built from its buffers (see :func:`_arrow`)."""
+    import pyarrow as pa
+
+    encoded = [str(label).encode() for label in labels]
+    ends = np.zeros(len(encoded) + 1, dtype=np.int32)
+    ends[1:] = np.cumsum([len(b) for b in encoded])
+    return pa.Array.from_buffers(pa.string(), len(encoded), [None, pa.py_buffer(ends), pa.py_buffer(b"".join(encoded))])
 
 
 def _first_rows(values: np.ndarray, offsets: np.ndarray, validity):
@@ -628,7 +651,7 @@ def _first_rows(values: np.ndarray, offsets: np.ndarray, validity):
         indices = np.zeros(n_rows, dtype=np.int32)
         indices[first] = codes
         index_array = pa.Array.from_buffers(pa.int32(), n_rows, [validity, pa.py_buffer(indices)], null_count)
-        return pa.DictionaryArray.from_arrays(index_array, pa.array(labels))
+        return pa.DictionaryArray.from_arrays(index_array, _strings(labels))
     dtype = np.int64 if values.dtype.kind in "iub" else np.float64
     full = np.zeros(n_rows, dtype=dtype)
     full[first] = values
