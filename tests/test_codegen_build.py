@@ -160,3 +160,22 @@ def test_a_failed_prefetch_raises_in_the_build_that_waits(fresh_cache, monkeypat
     build.prefetch("q", [src])
     with pytest.raises(BuildError, match="refused in the background"):
         build.build("q", [src])
+
+
+def test_a_workspace_starts_its_libraries_in_the_background_and_each_is_compiled_once(tmp_path, monkeypatch):
+    from modelgen.workspace import Workspace
+
+    monkeypatch.setenv("MODELGEN_CACHE_DIR", str(tmp_path / "cache"))
+    calls = _counting_compiles(monkeypatch)
+    ws = Workspace(["hoffmann_coulomb", "hoffmann_ostermeyer"], "auto")
+    for name in ("hoffmann_coulomb", "hoffmann_ostermeyer"):
+        ws.model(name)
+    ws.start_builds()
+    evs = [ws.evaluator(name) for name in ("hoffmann_coulomb", "hoffmann_ostermeyer")]
+    assert [ev.backend for ev in evs] == ["c", "c"]
+    stems = sorted(c.split("-")[0] for c in calls)
+    assert stems == ["hoffmann_coulomb", "hoffmann_ostermeyer", "mg_band", "mg_eig", "mg_law"]
+    assert [c for c in calls if c.endswith(".o")] == [c for c in calls if c.startswith("mg_eig-")]
+    ref = modelgen.load_model("hoffmann_ostermeyer").evaluator("numpy")
+    params = {"alpha": np.linspace(0.08, 0.12, 5)}
+    assert np.allclose(evs[1].max_real(params), ref.max_real(params), rtol=1e-10, atol=1e-12)

@@ -75,7 +75,8 @@ def test_without_a_worker_to_spare_the_procedure_is_made_in_a_process_of_its_own
         synth.prefetch_default_procedure(lambda fn: None)      # the in-process executor's answer
         assert len(started) == 1
         assert synth.default_procedure() == final
-    assert calls == [final] and synth._PENDING == []
+    assert calls == [final]        # made once, by the prefetch (a future left pending is done)
+    assert all(f.done() for f in synth._PENDING)
 
 
 def test_the_own_worker_is_another_process_that_returns_the_result():

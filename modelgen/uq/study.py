@@ -670,24 +670,10 @@ def run_plan(plan: StudyPlan, data: str | Path | None = None, columns: dict | No
     executor = executor or Executor()
     models = plan.loaded()
     with stages.stage("models"):      # code generation and compile errors surface here
-        _start_builds(models, plan.options.backend)
-        for m in models.values():    # the symbolic derivations while the compilers run
-            law_of(m)
+        plan.workspace.start_builds(plan.options.backend)   # every library at once, in the background
         evaluators = {n: prepare_evaluator(m, plan.workspace, plan.options.backend) for n, m in models.items()}
     with _small_blas(models):
         return _run(data, columns, plan, evaluators, executor, stages)
-
-
-def _start_builds(models: dict, backend: str) -> None:
-    """Start every C library the study loads compiling in background threads (a no-op for
-    those in the cache): the models' evaluators and the kernels of the identification."""
-    from ..codegen.build import prefetch_kernels
-    from ..codegen.evaluators import prefetch_library
-
-    prefetch_kernels()
-    for m in models.values():
-        if not is_matrix_model(m):
-            prefetch_library(m, backend)
 
 
 def _small_blas(models: dict):
