@@ -761,6 +761,8 @@ def _load_data(data, columns, options: StudyOptions, models: dict, evaluators: d
     from ..data import Procedure, default_procedure, open_procedure
 
     with stages.stage("data"):
+        # the laws first: on a cold cache the models derive while the built-in procedure is made
+        scaled = [n for n, m in models.items() if _needs_scaling(law_of(m))]
         if isinstance(data, Procedure):          # opened already (a reading profile, several files)
             path, procedure = Path(data.path), data
         else:
@@ -768,8 +770,7 @@ def _load_data(data, columns, options: StudyOptions, models: dict, evaluators: d
             procedure = open_procedure(path, columns, options.read_options)
         procedure.require_usable()
         apps = list(procedure.applications())
-        sims = {n: _scaling(apps, m, evaluators[n], options.operating_point)
-                for n, m in models.items() if _needs_scaling(law_of(m))}
+        sims = {n: _scaling(apps, models[n], evaluators[n], options.operating_point) for n in scaled}
     return path, procedure, apps, sims
 
 
