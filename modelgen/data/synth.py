@@ -26,7 +26,7 @@ everything else identical.
 from __future__ import annotations
 
 import contextlib
-
+import functools
 import json
 import math
 from dataclasses import dataclass
@@ -607,10 +607,33 @@ def _table(columns: dict, names, types, metadata):
         if isinstance(values, pa.Array):
             arrays.append(values)
             continue
-        typ = types.get(name)
-        arrays.append(pa.array(np.ascontiguousarray(values), type=typ))
+        arrays.append(_arrow(values, types.get(name)))
     fields = [pa.field(n, a.type) for n, a in zip(names, arrays)]
     return pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=metadata))
+
+
+def _arrow(values, typ=None):
+    """A NumPy column as an Arrow array of type ``typ`` (None: the array's own) over the same
+    buffer. For numbers this is what ``pa.array`` makes, without its check for pandas objects,
+    which imports pandas (0.17 s of making the built-in procedure)."""
+    import pyarrow as pa
+
+    values = np.ascontiguousarray(values)
+    if typ is not None:
+        values = values.astype(typ.to_pandas_dtype(), copy=False)
+    if values.ndim != 1 or values.dtype.kind not in "iuf":
+        return pa.array(values, type=typ)
+    return pa.Array.from_buffers(pa.from_numpy_dtype(values.dtype), len(values), [None, pa.py_buffer(values)])
+
+
+def _strings(labels) -> object:
+    """Text labels as an Arrow string array, built from its buffers (see :func:`_arrow`)."""
+    import pyarrow as pa
+
+    encoded = [str(label).encode() for label in labels]
+    ends = np.zeros(len(encoded) + 1, dtype=np.int32)
+    ends[1:] = np.cumsum([len(b) for b in encoded])
+    return pa.Array.from_buffers(pa.string(), len(encoded), [None, pa.py_buffer(ends), pa.py_buffer(b"".join(encoded))])
 
 
 def _first_rows(values: np.ndarray, offsets: np.ndarray, validity):
@@ -628,7 +651,7 @@ def _first_rows(values: np.ndarray, offsets: np.ndarray, validity):
         indices = np.zeros(n_rows, dtype=np.int32)
         indices[first] = codes
         index_array = pa.Array.from_buffers(pa.int32(), n_rows, [validity, pa.py_buffer(indices)], null_count)
-        return pa.DictionaryArray.from_arrays(index_array, pa.array(labels))
+        return pa.DictionaryArray.from_arrays(index_array, _strings(labels))
     dtype = np.int64 if values.dtype.kind in "iub" else np.float64
     full = np.zeros(n_rows, dtype=dtype)
     full[first] = values
@@ -843,14 +866,52 @@ def default_procedure() -> Path:
 _PENDING: list = []
 
 
-def prefetch_default_procedure(submit) -> None:
-    """Start generating the default procedure through ``submit(fn) -> future | None`` (a
-    worker process, e.g. :meth:`~modelgen.runtime.executor.Executor.submit`) when the cache
-    does not hold it, so it is made while this process derives and compiles the models."""
-    if not _ready(_default_path()):
-        future = submit(default_procedure)
-        if future is not None:
-            _PENDING.append(future)
+def prefetch_default_procedure(submit, options=None) -> None:
+    """Start generating the default procedure when the cache does not hold it, so it is made
+    while this process derives and compiles the models: through ``submit(fn) -> future |
+    None`` (a worker process, e.g. :meth:`~modelgen.runtime.executor.Executor.submit`), or,
+    where that has no worker to spare (None: the study runs in this process, or on a
+    cluster), in one process of its own that exits when done. The worker also validates
+    the new file and caches its index for the read ``options`` the study opens it with
+    (:class:`~modelgen.data.options.ReadOptions`, None: the defaults), so that reading is
+    not repeated here either."""
+    if _ready(_default_path()):
+        return
+    job = functools.partial(_made_and_indexed, options)
+    future = submit(job)
+    if future is None:
+        future = _own_worker(job)
+    if future is not None:
+        _PENDING.append(future)
+
+
+def _made_and_indexed(options=None) -> Path:
+    """:func:`default_procedure`, then its validated index in the cache (what the study's
+    :func:`~modelgen.data.read.open_procedure` then reads instead of validating again)."""
+    path = default_procedure()
+    with contextlib.suppress(Exception):   # the study's own reading reports any problem
+        from .read import open_procedure
+
+        open_procedure(path, None, options)
+    return path
+
+
+def _own_worker(fn):
+    """``fn()`` started in a new spawned process (a future), or None where none starts; the
+    process exits when ``fn`` returns, or when this process is gone."""
+    import concurrent.futures
+    import multiprocessing
+
+    from ..runtime.orphans import exit_with_parent
+
+    try:
+        pool = concurrent.futures.ProcessPoolExecutor(
+            max_workers=1, mp_context=multiprocessing.get_context("spawn"), initializer=exit_with_parent)
+        future = pool.submit(fn)
+        pool.shutdown(wait=False)
+    except (OSError, RuntimeError):
+        return None
+    return future
 
 
 def _ready(final: Path) -> bool:
