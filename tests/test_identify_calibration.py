@@ -421,3 +421,28 @@ def test_trend_degrees_are_per_output_and_checked():
     B = trend_basis(101, 3)
     assert B.shape == (101, 3) and np.allclose(B[:, 0], np.linspace(-1, 1, 101))
     assert abs(B[:, 0].mean()) < 1e-12          # no constant: the mean level stays in the law
+
+
+def test_the_trend_fit_is_a_strategy_of_fit_and_run():
+    """``--strategy output-error-trend`` (or ``[fit] strategy``) is the level-trend fit of
+    degree 1 per output, reported under its own name; the same estimate as the class."""
+    import dataclasses
+
+    from modelgen.identify.base import prepare
+    from modelgen.identify.calibration import _fit, applications
+    from modelgen.identify.fit import estimate
+
+    params = {"mu_0": (0.4, 0.03), "a": (0.012, 0.10), "b": (0.018, 0.10), "D_c": (0.5, 0.10), "v_0": (1.0, 0.0)}
+    g = Generator("law", str(models_dir() / "ratestate.toml"), "velocity_steps", params,
+                  {"mu_drift": 0.0, "temperature_drift": 0.0}, False, applications=1)
+    law = prepare(load_model("hoffmann_ratestate").law)
+    app = applications(g.generate(7))[0]
+    app = dataclasses.replace(app, mu=app.mu + 0.002 * (app.time - app.time.mean()) / (0.5 * np.ptp(app.time)))
+    est = estimate(app, law, {"strategy": "output-error-trend"})
+    ref = _fit(app, law, "output-error-trend1")
+    assert est.status_ == "ok" and est.strategy_ == "output-error-trend"
+    for name in ("mu_0", "a", "b", "D_c"):
+        assert est.params_[name] == pytest.approx(ref.params_[name], rel=1e-9)
+    plain = estimate(app, law, {"strategy": "output-error"})
+    assert plain.strategy_ == "output-error"
+    assert est.covariance_[2, 2] > plain.covariance_[2, 2]     # b: wider by the trend's ambiguity

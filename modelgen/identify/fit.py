@@ -41,12 +41,16 @@ from .base import ApplicationFit, Estimator, FitOptions, PreparedLaw, Signals, f
 from .equation_error import BatchRefit, EquationError
 from .least_squares import AlgebraicLeastSquares, OutputError
 from .shared import fit_shared
+from .trend import TrendOutputError
 
 __all__ = ["FitOptions", "PreparedLaw", "ApplicationFit", "BatchRefit", "Estimator", "prepare", "choose_strategy",
            "estimate",
            "fit_application", "fit_procedure", "parameter_rows", "STRATEGIES"]
 
-STRATEGIES = {"equation-error": EquationError, "algebraic": AlgebraicLeastSquares, "output-error": OutputError}
+STRATEGIES = {"equation-error": EquationError, "algebraic": AlgebraicLeastSquares, "output-error": OutputError,
+              "output-error-trend": TrendOutputError}
+#: the strategies that simulate the law (output error, with or without a level trend per output)
+SIMULATING = ("output-error", "output-error-trend")
 
 
 def choose_strategy(law: PreparedLaw, options: FitOptions) -> str:
@@ -60,7 +64,7 @@ def choose_strategy(law: PreparedLaw, options: FitOptions) -> str:
     if requested == "algebraic" and law.states:
         raise UserError(f"key 'fit.strategy': law {law.name!r} has states; 'algebraic' fits laws without states",
                         source=where)
-    if requested in ("equation-error", "output-error") and not law.states:
+    if requested in ("equation-error", *SIMULATING) and not law.states:
         raise UserError(f"strategy {requested!r} (--strategy or [fit] strategy): law {law.name!r} has no states "
                         "(nothing to differentiate or simulate); it is fitted by 'algebraic' (or give auto)",
                         source=where)
@@ -139,9 +143,9 @@ def estimate(app, law, options=None, signals: Signals | None = None) -> Estimato
     opts = FitOptions.coerce(options)
     strategy = choose_strategy(prepared, opts)
     signals = signals if signals is not None else Signals(app)
-    if strategy == "output-error" and _equation_error_possible(prepared):
-        est = OutputError(prepared, opts, start=output_error_start(EquationError(prepared, opts).fit(app, signals)))
-        est = est.fit(app, signals)
+    if strategy in SIMULATING and _equation_error_possible(prepared):
+        start = output_error_start(EquationError(prepared, opts).fit(app, signals))
+        est = STRATEGIES[strategy](prepared, opts, start=start).fit(app, signals)
     else:
         est = STRATEGIES[strategy](prepared, opts).fit(app, signals)
     usable = getattr(app, "status", "ok") == "ok"

@@ -41,7 +41,7 @@ class TrendOutputError(OutputError):
     (module docstring; ``degree``: one for every output, or output -> degree, 0 for none);
     ``trend_`` after a fit: output -> (n_nodes,) the fitted trend."""
 
-    strategy = "output-error"
+    strategy = "output-error-trend"
 
     def __init__(self, law, options=None, start: dict | None = None, weights=None, degree=1):
         super().__init__(law, options, start, weights)

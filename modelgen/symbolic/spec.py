@@ -203,7 +203,7 @@ SIMILARITY_DIMENSIONS = ("quantity", "time")
 #: largest |exponent| of ``[similarity.exponents]``: physical dimensions have small powers, and the
 #: time-scale sweep reaches f = 1e3, so 1e3**10 = 1e30 stays far from overflow
 MAX_SIMILARITY_EXPONENT = 10.0
-FIT_STRATEGIES = ("auto", "equation-error", "algebraic", "output-error")
+FIT_STRATEGIES = ("auto", "equation-error", "algebraic", "output-error", "output-error-trend")
 INITIAL_STATES = ("steady", "free")
 #: reserved ``[measured]`` key: the column the law's coefficient is compared with
 COEFFICIENT_KEY = "coefficient"
