@@ -125,7 +125,8 @@ def stop_fit_arguments(request):
     smoothers, rows = args[4], args[3]
     if request.param == "dropouts":
         assert not rows.all() and smoothers["mu"][1] is not None and smoothers["T_p"][1] is not None
-    return args, captured["kwargs"]
+    kwargs = {k: v for k, v in captured["kwargs"].items() if k != "jacobian"}   # the bias alone
+    return args, kwargs
 
 
 def test_exact_errors_in_variables_bias_is_the_limit_of_the_monte_carlo_reference(stop_fit_arguments):

@@ -315,6 +315,14 @@ MAX_EIV_BIAS = 1.0
 #: stops), so below one standard error it leaves less than about 0.05
 SETTLE_SMOOTHING_BIAS = 1.0
 
+#: the smoothers' bias correction is a function of a noisy first fit, and its noise is propagated
+#: into the covariance (:func:`.smoothing_bias.correction_jacobian`) where it moved some parameter
+#: by more than this share of its value. Its effect on the standard errors depends on the smoother
+#: and the signal, not on the noise level: below 2 % it grew them by at most 3.1 % (median 1 %) on
+#: the default procedure (430 of 461 fits) and 3.2 % under 3x COF noise; above, by up to 8 % there
+#: and 15-21 % at 1 kHz (every fit's correction above 5 %)
+PROPAGATE_SMOOTHING_BIAS = 0.02
+
 #: largest remaining error of the smoothing correction (standard errors, estimated from its
 #: two steps, :meth:`EquationError._settle_smoothing`) the fit accepts: a bias of 0.5 standard
 #: errors leaves a 95 % interval covering 92 %. The stops' second steps leave 0.002-0.05
@@ -385,16 +393,27 @@ class EquationError(Estimator):
                                    colour, slopes)
         coefficient_cov = coefficient_covariance(regressions, np.flatnonzero(rows), opts.rcond, meat)
         # the regressors' noise's bias (errors in variables), removed to first order
-        eiv = regressor_noise_bias(lib, fitted_values, coefs, rows, smoothers, noise, signals.dt, opts.rcond,
-                                   slopes=slopes)
+        eiv, eiv_jacobians = regressor_noise_bias(lib, fitted_values, coefs, rows, smoothers, noise, signals.dt,
+                                                  opts.rcond, slopes=slopes, jacobian=True)
         corrected = [c - b for c, b in zip(coefs, eiv)]
         full_cov, errors = _parameter_covariance(lib, corrected, coefficient_cov)
         p_smoothed = lib.to_parameters(coefs)
+        at = first
         settled = self._settle_smoothing(signals, values, derivs, rows, p_first, coefs, p_smoothed, errors)
         if settled is not None:
+            at = coefs
             fitted_values, fitted_derivs, coefs, p_smoothed = settled
             corrected = [c - b for c, b in zip(coefs, eiv)]
-            full_cov, errors = _parameter_covariance(lib, corrected, coefficient_cov)
+        # the corrections' own noise (each is evaluated at a noisy fit): propagated to first order
+        _, plain = _parameter_covariance(lib, corrected, coefficient_cov)
+        material = fitted_values is not values and self._material_smoothing_correction(p_first, p_smoothed)
+        coefficient_cov = self._propagated(signals, values, at, fitted_values, fitted_derivs, coefs, rows,
+                                           settled is not None, eiv_jacobians, coefficient_cov,
+                                           None if settled is not None else slopes, material)
+        full_cov, errors = _parameter_covariance(lib, corrected, coefficient_cov)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for name, e, e0 in zip(lib.parameters, errors, plain):
+                self.diagnostics_[f"correction_se_factor_{name}"] = float(e / e0)
         self.likelihood_ = _coefficient_likelihood(corrected, coefficient_cov)
         raw = lib.to_parameters(corrected)
         shifts = self._record_biases(p_first, p_smoothed, raw, errors, fitted_values is not values)
@@ -484,6 +503,41 @@ class EquationError(Estimator):
         return rel
 
     # ------------------------------------------- biases of the estimator, corrected
+    @staticmethod
+    def _material_smoothing_correction(before, after) -> bool:
+        """Whether the smoothers' bias correction moved some parameter (``before`` the first,
+        uncorrected fit, ``after`` corrected) by more than :data:`PROPAGATE_SMOOTHING_BIAS` of
+        its value (then its noise is propagated)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            moved = np.abs(before - after) / np.abs(after)
+        moved = moved[np.isfinite(moved)]
+        return bool(moved.size and np.max(moved) > PROPAGATE_SMOOTHING_BIAS)
+
+    def _propagated(self, signals, values, at, fitted_values, fitted_derivs, coefs, rows, settled, eiv_jacobians,
+                    cov, slopes=None, material=True):
+        """The coefficients' covariance with the noise of the two corrections propagated: the
+        smoothers' bias is evaluated at the coefficients ``at`` of a noisy fit, so the corrected
+        coefficients move by ``(I + J) δξ`` where the regression alone moves by ``δξ``
+        (:func:`.smoothing_bias.correction_jacobian`; after a second evaluation ``I + J + J²``,
+        J taken at the second point for both), and the errors-in-variables correction
+        de-attenuates them by its Jacobian ``E`` (:func:`.noise.regressor_noise_bias`):
+        ``(E T) C (E T)ᵀ`` with ``T`` the smoothing part; returned for the coefficients'
+        covariance ``cov`` (K, K). The factor by which each parameter's standard error grows is
+        recorded by :meth:`fit` as ``correction_se_factor_<p>``."""
+        from scipy.linalg import block_diag
+
+        from .smoothing_bias import correction_jacobian
+
+        K = cov.shape[0]
+        T = np.eye(K)
+        if material:
+            J = correction_jacobian(self, signals, values, at, fitted_values, fitted_derivs, coefs, rows, slopes)
+            if J is not None and np.all(np.isfinite(J)):
+                T = T + J + (J @ J if settled else 0.0)
+        T = block_diag(*eiv_jacobians) @ T
+        with np.errstate(invalid="ignore", over="ignore"):
+            return T @ cov @ T.T
+
     def _without_smoothing_bias(self, signals, values, derivs, first, params):
         """The smoothed data less the smoothers' own bias on the signal of the law fitted
         with the coefficients ``first`` (parameters ``params``,

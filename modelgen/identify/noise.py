@@ -156,17 +156,22 @@ def smoothed_noise_moments(H: np.ndarray, weights: np.ndarray | None, sigma: flo
 
 
 def regressor_noise_bias(lib, values: dict, coefs: list, rows: np.ndarray, smoothers: dict, noise: dict,
-                         dt: float, rcond: float, slopes: dict | None = None) -> list:
+                         dt: float, rcond: float, slopes: dict | None = None, jacobian: bool = False):
     """Per rate: the coefficients' bias (k_j,) from the smoothed regressors' noise (errors in
     variables, module doc). Each column's noise (level ``noise``) is independent, so only
     its smoothed variance ``v_s(t)`` and the covariance ``c_s(t)`` with its own smoothed
     derivative enter; both are computed exactly from the column's smoother ``smoothers`` (as
     :func:`equation_error_meat`) by :func:`smoothed_noise_moments`.
     :func:`regressor_noise_bias_sampled` is the same expectation by Monte Carlo (the
-    reference it is tested against)."""
+    reference it is tested against).
+
+    ``jacobian``: also return, per rate, ``∂(ξ − b(ξ))/∂ξ = I + (ΘᵀΘ)⁻¹ E[ΔΘᵀΔΘ]`` (k_j, k_j):
+    the bias is linear in the coefficients it is evaluated at (its attenuation term), so the
+    corrected coefficients carry their noise amplified by this (de-attenuation), exactly.
+    Returns ``(biases, jacobians)`` then."""
     moments = {name: smoothed_noise_moments(H, weights, noise[name], dt)
                for name, (H, weights) in smoothers.items() if noise.get(name, 0.0) > 0 and name in values}
-    return _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothers, noise)
+    return _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothers, noise, jacobian)
 
 
 def regressor_noise_bias_sampled(lib, values: dict, coefs: list, rows: np.ndarray, smoothers: dict, noise: dict,
@@ -190,19 +195,24 @@ def regressor_noise_bias_sampled(lib, values: dict, coefs: list, rows: np.ndarra
     return _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothers, noise)
 
 
-def _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothers, noise) -> list:
+def _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothers, noise, jacobian=False):
     """``(ΘᵀΘ)⁻¹ (E[ΔΘᵀ Δu̇_j] − E[ΔΘᵀ ΔΘ] ξ_j)`` per rate over the regression ``rows`` from
-    each noisy column's ``moments`` (variance (n,), covariance with its derivative (n,))."""
+    each noisy column's ``moments`` (variance (n,), covariance with its derivative (n,));
+    with ``jacobian`` also ``I + (ΘᵀΘ)⁻¹ E[ΔΘᵀ ΔΘ]`` per rate."""
     if slopes is None:
         slopes = library_slopes(lib, values, smoothers, noise)
     rows = slice(None) if rows.all() else rows         # every row: views, no copies
     moments = {name: (var[rows], cov[rows]) for name, (var, cov) in moments.items()}
-    biases = []
+    biases, jacobians = [], []
     for j, state in enumerate(lib.states):
         theta = lib.evaluate(values, j)
-        score = np.zeros(theta.shape[1])
+        k = theta.shape[1]
+        score = np.zeros(k)
+        attenuation = np.zeros((k, k))                 # E[ΔΘᵀ ΔΘ]
         for name, (var, cov) in moments.items():
             slope = slopes[name, j][rows]
+            if jacobian:
+                attenuation += slope.T @ (var[:, None] * slope)
             score -= slope.T @ (var * (slope @ coefs[j]))
             if name == state:
                 score += slope.T @ cov
@@ -210,8 +220,11 @@ def _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothe
         norms = np.linalg.norm(T, axis=0)
         norms = np.where(norms > 0, norms, 1.0)
         gram = (T / norms).T @ (T / norms)
-        biases.append(_pseudo_solve(gram, score / norms, max(rcond**2, 1e-15)) / norms)
-    return biases
+        tol = max(rcond**2, 1e-15)
+        biases.append(_pseudo_solve(gram, score / norms, tol) / norms)
+        if jacobian:
+            jacobians.append(np.eye(k) + _pseudo_solve(gram, attenuation / norms[:, None], tol) / norms[:, None])
+    return (biases, jacobians) if jacobian else biases
 
 
 def _pseudo_solve(gram: np.ndarray, b: np.ndarray, rcond: float) -> np.ndarray:
@@ -220,4 +233,5 @@ def _pseudo_solve(gram: np.ndarray, b: np.ndarray, rcond: float) -> np.ndarray:
     the decomposition at k = 3: cProfile of a warm study)."""
     w, V = np.linalg.eigh(gram)
     large = np.abs(w) > rcond * np.max(np.abs(w))
-    return V @ (np.where(large, 1.0 / np.where(large, w, 1.0), 0.0) * (V.T @ b))
+    inv = np.where(large, 1.0 / np.where(large, w, 1.0), 0.0)
+    return V @ ((inv if b.ndim == 1 else inv[:, None]) * (V.T @ b))
