@@ -15,7 +15,11 @@ first fit's law is simulated and re-smoothed by each smoother frozen at the data
 regression is repeated on the data less that bias, a second time where the first step
 exceeds :data:`SETTLE_SMOOTHING_BIAS`), and the regressors' noise (errors in variables,
 ``eiv_bias_<p>``, :func:`.noise.regressor_noise_bias`: subtracted from the coefficients to
-first order). A parameter whose errors-in-variables bias exceeds :data:`MAX_EIV_BIAS`
+first order). Both corrections are functions of the noisy data, and their noise is propagated
+into the covariance (:meth:`EquationError._propagated`: the smoothing correction's Jacobian
+with respect to the first fit, :func:`.smoothing_bias.correction_jacobian`, where it moved a
+parameter by more than :data:`PROPAGATE_SMOOTHING_BIAS`; the errors-in-variables correction's
+exact de-attenuation). A parameter whose errors-in-variables bias exceeds :data:`MAX_EIV_BIAS`
 (where the first-order estimate is a lower bound), or whose smoothing correction does not
 settle (:data:`MAX_SMOOTHING_RESIDUAL`), is rejected with the reason.
 
@@ -405,7 +409,7 @@ class EquationError(Estimator):
             fitted_values, fitted_derivs, coefs, p_smoothed = settled
             corrected = [c - b for c, b in zip(coefs, eiv)]
         # the corrections' own noise (each is evaluated at a noisy fit): propagated to first order
-        _, plain = _parameter_covariance(lib, corrected, coefficient_cov)
+        plain = errors if settled is None else _parameter_covariance(lib, corrected, coefficient_cov)[1]
         material = fitted_values is not values and self._material_smoothing_correction(p_first, p_smoothed)
         coefficient_cov = self._propagated(signals, values, at, fitted_values, fitted_derivs, coefs, rows,
                                            settled is not None, eiv_jacobians, coefficient_cov,
@@ -524,17 +528,19 @@ class EquationError(Estimator):
         ``(E T) C (E T)ᵀ`` with ``T`` the smoothing part; returned for the coefficients'
         covariance ``cov`` (K, K). The factor by which each parameter's standard error grows is
         recorded by :meth:`fit` as ``correction_se_factor_<p>``."""
-        from scipy.linalg import block_diag
-
         from .smoothing_bias import correction_jacobian
 
         K = cov.shape[0]
-        T = np.eye(K)
+        E = np.zeros((K, K))
+        o = 0
+        for block in eiv_jacobians:
+            E[o:o + block.shape[0], o:o + block.shape[0]] = block
+            o += block.shape[0]
+        T = E
         if material:
             J = correction_jacobian(self, signals, values, at, fitted_values, fitted_derivs, coefs, rows, slopes)
             if J is not None and np.all(np.isfinite(J)):
-                T = T + J + (J @ J if settled else 0.0)
-        T = block_diag(*eiv_jacobians) @ T
+                T = E @ (np.eye(K) + J + (J @ J if settled else 0.0))
         with np.errstate(invalid="ignore", over="ignore"):
             return T @ cov @ T.T
 

@@ -211,11 +211,11 @@ def _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothe
         attenuation = np.zeros((k, k))                 # E[ΔΘᵀ ΔΘ]
         for name, (var, cov) in moments.items():
             slope = slopes[name, j][rows]
-            if jacobian:
-                attenuation += slope.T @ (var[:, None] * slope)
-            score -= slope.T @ (var * (slope @ coefs[j]))
+            for m in range(k):             # k products with a vector: a (k, n) @ (n, k) product costs 4x more
+                attenuation[:, m] += slope.T @ (var * slope[:, m])
             if name == state:
                 score += slope.T @ cov
+        score -= attenuation @ coefs[j]
         T = theta[rows]
         norms = np.linalg.norm(T, axis=0)
         norms = np.where(norms > 0, norms, 1.0)

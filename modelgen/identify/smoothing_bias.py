@@ -31,6 +31,11 @@ standard error, the equation-error fit evaluates it a second time at the correct
 (then 99.7 %) and rejects what does not settle
 (:meth:`.equation_error.EquationError._settle_smoothing`). The noise's share of the bias
 (errors in variables) is :func:`.noise.regressor_noise_bias`.
+
+The correction is evaluated at a noisy first fit, so it carries that fit's noise: the
+corrected coefficients move by ``(I + J) δξ`` where the regression alone moves by ``δξ``
+(:func:`correction_jacobian`, the exact first-order derivative of the whole correction at
+fixed data), and the equation-error covariance is propagated by it.
 """
 
 from __future__ import annotations
