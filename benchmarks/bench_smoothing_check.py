@@ -106,6 +106,10 @@ def _procedure(folder: Path) -> Path:
 
 
 def _z(ok: pd.DataFrame, first: pd.DataFrame) -> pd.DataFrame:
+    """z per parameter of the ok fits (none: an empty frame; a run with no usable application
+    writes no standard-error columns)."""
+    if not len(ok):
+        return pd.DataFrame(columns=PARAMS, dtype=float)
     return pd.DataFrame({p: (ok[p] - first.loc[ok.application, p].to_numpy()) / ok[f"se_{p}"] for p in PARAMS})
 
 
