@@ -537,7 +537,7 @@ class EquationError(Estimator):
             E[o:o + block.shape[0], o:o + block.shape[0]] = block
             o += block.shape[0]
         T = E
-        if material:
+        if material and np.all(np.isfinite(cov)):     # J mixes the rates: a non-finite entry would spread
             J = correction_jacobian(self, signals, values, at, fitted_values, fitted_derivs, coefs, rows, slopes)
             if J is not None and np.all(np.isfinite(J)):
                 T = E @ (np.eye(K) + J + (J @ J if settled else 0.0))
