@@ -25,8 +25,10 @@ TVR_WEIGHT = opt.TVR_WEIGHT
                    "be new, empty or an unchanged output of an earlier fit, and hold none of the inputs.")
 @click.option("--columns", default=None, metavar="NAME=COLUMN,...",
               help="Map documented column names to the file's, e.g. mu=COF,temperature=T_disc.")
-@click.option("--jobs", type=opt.workers_type(0), default=1, show_default=True,
-              help=f"Worker processes (1: in this process; 0: one per usable CPU; at most {opt.max_workers()}).")
+@click.option("--jobs", type=opt.workers_type(0), default=None,
+              help=f"Worker processes (1: in this process; 0: one per usable CPU; at most {opt.max_workers()}). "
+                   "Default: 2 for a procedure of 100 applications or more when a CPU is free (load average "
+                   "below the CPUs - 0.5), else 1; the numbers are the same.")
 @click.option("--refine", is_flag=True, help="Refine each fit by output error (simulate and match, casadi).")
 @click.option("--strategy", type=opt.Choices(opt.fit_strategies),
               default="auto", show_default=True, help="Identification strategy (auto: from the law and the data).")
@@ -131,8 +133,12 @@ def _fit(source, column_map, reading, model_obj, jobs, options, discover, discov
                  open_procedure(source if source else default_procedure(), columns=column_map, options=reading))
     prepared = with_values(prepare(law), values or {})
     procedure.require_usable()
-    workers = opt.usable_cpus() if jobs == 0 else jobs
-    from ..runtime.executor import Executor, ProcessExecutor
+    from ..runtime.executor import AUTO_MIN_APPLICATIONS, Executor, ProcessExecutor, auto_workers
+
+    if jobs is None:
+        workers = auto_workers(len(procedure) >= AUTO_MIN_APPLICATIONS)
+    else:
+        workers = opt.usable_cpus() if jobs == 0 else jobs
     from ..runtime.progress import Stages
 
     # a bar on a terminal; without one, progress lines for the steps that last (the start and

@@ -27,7 +27,9 @@ from .reading import data_source, read_options, reader_options
                    ".modelgen-output.json lists the files modelgen wrote), and hold none of the inputs.")
 @click.option("--seed", type=opt.SEED, default=0, show_default=True, help="Seed of bootstrap and Monte Carlo.")
 @click.option("--workers", type=opt.workers_type(), default=None,
-              help=f"Run per-application work in N local processes (1..{opt.max_workers()}: the usable CPUs).")
+              help=f"Run per-application work in N local processes (1..{opt.max_workers()}: the usable CPUs). "
+                   "Default: 2 for a large procedure when a CPU is free (load average below the CPUs - 0.5), "
+                   "else 1 (in this process); the numbers are the same.")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Run per-application work on a dask.distributed scheduler, e.g. tcp://host:8786.")
 @click.option("--scheduler-timeout", type=opt.SCHEDULER_TIMEOUT, default=10.0, show_default=True,
@@ -95,7 +97,7 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     from ..uq.tasks import warm_worker
     from ..report.pool import FigurePool
     from ..report.write import prefetch_figures, summary_json, write_outputs
-    from ..runtime.executor import make_executor
+    from ..runtime.executor import auto_workers, make_executor
     from ..runtime.progress import Stages
     from ..uq.plan import plan_study
     from ..uq.study import StudyOptions, run_plan
@@ -137,6 +139,8 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     # at once, one after the other, and use the other core meanwhile. With figures in the figure
     # cache they start only for the first figure that is not there.
     with StagedFolder(out_dir, "run", inputs=inputs) as staging, FigurePool(start=False) as figure_pool:
+        if workers is None and address is None:
+            workers = auto_workers(_large(data))
         with make_executor(workers=workers, scheduler=address, timeout=scheduler_timeout) as executor:
             if executor.kind == "processes":
                 stages.after("identification", figure_pool.start_unless_cached)
@@ -157,6 +161,28 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
         write_text(staging.path / "summary.json", summary_json(result.summary))
     if not quiet:
         _echo_results(result.summary, out_dir, stages.timings["total"])
+
+
+def _large(data) -> bool:
+    """Whether the study's data are large enough for a default second worker
+    (:func:`~modelgen.runtime.executor.auto_workers`), decided before they are read: the
+    built-in procedure; a file of at least ``AUTO_MIN_BYTES``; an opened procedure (a reading
+    profile, several files) of at least ``AUTO_MIN_APPLICATIONS`` applications."""
+    import os
+
+    from ..runtime.executor import AUTO_MIN_APPLICATIONS, AUTO_MIN_BYTES
+
+    if data is None:
+        return True
+    if isinstance(data, str | os.PathLike):
+        try:
+            return os.path.getsize(data) >= AUTO_MIN_BYTES
+        except OSError:
+            return False
+    try:
+        return len(data) >= AUTO_MIN_APPLICATIONS
+    except TypeError:
+        return False
 
 
 def _echo_results(summary: dict, out_dir, seconds: float) -> None:

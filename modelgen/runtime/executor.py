@@ -187,6 +187,40 @@ def _failed_future(exc: BaseException) -> concurrent.futures.Future:
     return future
 
 
+#: work counted as large enough for a default second worker: this many applications (``modelgen
+#: fit``), or this many bytes of measurement files (``modelgen run``, decided before the file is
+#: read; the built-in procedure, 461 applications in 83 MB, is large). Two spawned workers cost
+#: about 0.6 s of start-up against about 10 ms per application and model on one core
+AUTO_MIN_APPLICATIONS = 100
+AUTO_MIN_BYTES = 16 << 20
+
+
+def auto_workers(large: bool, cpus: int | None = None, load: float | None = None) -> int:
+    """The number of local worker processes when none is given: two when the work is
+    ``large`` and the machine has a CPU to spare — at least two usable CPUs and a one-minute
+    load average below ``cpus - 0.5`` (``os.getloadavg``; ``load`` overrides it) — else 1
+    (in this process). Never more than two: the fits' chunks are small, and a third worker
+    on a machine with more CPUs gains less than its start-up. The numbers do not depend on
+    it (every executor gives the same results)."""
+    import os
+
+    if not large:
+        return 1
+    if cpus is None:
+        try:
+            cpus = len(os.sched_getaffinity(0)) or 1
+        except (AttributeError, OSError):
+            cpus = os.cpu_count() or 1
+    if cpus < 2:
+        return 1
+    if load is None:
+        try:
+            load = os.getloadavg()[0]
+        except (AttributeError, OSError):   # no load average on this platform: stay in this process
+            return 1
+    return 2 if load < cpus - 0.5 else 1
+
+
 def make_executor(workers: int | None = None, scheduler: str | None = None, timeout: float = 10.0) -> Executor:
     """In-process (default), ``workers`` > 1 local processes, or a Dask scheduler address."""
     if workers is not None and scheduler is not None:

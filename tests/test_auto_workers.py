@@ -1,0 +1,29 @@
+"""The default number of local workers of ``modelgen run`` / ``modelgen fit``: two for large
+work when a CPU is free, else the fits stay in this process."""
+
+from modelgen.commands.run import _large
+from modelgen.runtime.executor import AUTO_MIN_APPLICATIONS, AUTO_MIN_BYTES, auto_workers
+
+
+def test_two_workers_only_for_large_work_on_a_machine_with_a_free_cpu():
+    assert auto_workers(True, cpus=2, load=0.2) == 2
+    assert auto_workers(True, cpus=2, load=1.49) == 2
+    assert auto_workers(True, cpus=2, load=1.5) == 1      # the other CPU is taken
+    assert auto_workers(True, cpus=2, load=3.0) == 1
+    assert auto_workers(False, cpus=2, load=0.0) == 1     # small work: start-up would dominate
+    assert auto_workers(True, cpus=1, load=0.0) == 1
+    assert auto_workers(True, cpus=16, load=4.0) == 2     # never more than two by default
+
+
+def test_the_study_decides_large_before_reading_the_data(tmp_path):
+    assert _large(None)                                   # the built-in procedure
+    small = tmp_path / "small.csv"
+    small.write_text("time,mu\n0,0.4\n")
+    assert not _large(str(small))
+    big = tmp_path / "big.parquet"
+    with open(big, "wb") as fh:
+        fh.truncate(AUTO_MIN_BYTES)
+    assert _large(str(big))
+    assert not _large(str(tmp_path / "missing.csv"))      # the reader reports it, not this
+    assert _large(list(range(AUTO_MIN_APPLICATIONS)))     # an opened procedure: its applications
+    assert not _large(list(range(AUTO_MIN_APPLICATIONS - 1)))
