@@ -125,3 +125,137 @@ long mg_pentadiag_noise_band(long n, const double *ab, const double *w, double *
     }
     return 0;
 }
+
+/* One lagged-diffusivity step of TV smoothing (modelgen.identify.tvr.smooth) for m
+ * independent signals at once. Signal s (length n[s] >= 3, iterate u[s]) gets the system
+ * A = W + stencil D2^T diag(q) D2 with q_i = 1 / sqrt(z_i^2 / d4 + eps) and z_i the
+ * unit-stencil second difference ((u_i - 2 u_i+1 + u_i+2) / dd) dt dt, written to ab[s]
+ * ((3, n) lower band form, as above); the solution of A x = rhs[s] to x[s] and its
+ * derivative (central inside, second-order one-sided at the ends) to grad[s]. Every
+ * operation, and its order, is that of the NumPy expressions of tvr.py and of
+ * mg_pentadiag_solve, so the numbers are the same to the last bit; the m Cholesky sweeps
+ * run interleaved, row by row, so that their latency chains (a square root and a division
+ * per row) overlap.
+ *
+ * par: 6 doubles per signal: dt, dd = dt*dt, d4 = dt**4, eps, stencil, 2*dt.
+ * fw[s]: the fidelity weights (n[s]) or NULL (all one). work[s]: 4 n[s] + 2 doubles.
+ * status[s]: 0, or j + 1 when the leading minor of order j + 1 of signal s's system is not
+ * positive (x[s] and grad[s] are then not written; ab[s] is). Returns the number of such
+ * signals. */
+static long tvr_group(long m, const long *n, const double *par, const double *const *u, const double *const *rhs,
+                  const double *const *fw, double *const *ab, double *const *x, double *const *grad,
+                  double *const *work, long *status)
+{
+    long nmax = 0, failed = 0;
+    for (long s = 0; s < m; ++s) {
+        const long ns = n[s];
+        const double *us = u[s], *p = par + 6 * s;
+        const double dt = p[0], dd = p[1], d4 = p[2], eps = p[3], stencil = p[4];
+        double *qp = work[s] + 3 * ns;                        /* q padded: qp[k + 2] = q[k] */
+        double *a0 = ab[s], *a1 = ab[s] + ns, *a2 = ab[s] + 2 * ns;
+        qp[0] = qp[1] = qp[ns] = qp[ns + 1] = 0.0;
+        for (long i = 0; i + 2 < ns; ++i) {
+            double z = (us[i] - 2.0 * us[i + 1] + us[i + 2]) / dd * dt * dt;
+            qp[i + 2] = 1.0 / sqrt(z * z / d4 + eps);
+        }
+        const double *w = fw[s];
+        for (long i = 0; i < ns; ++i)
+            a0[i] = (w ? w[i] : 1.0) + stencil * (qp[i + 2] + 4.0 * qp[i + 1] + qp[i]);
+        const double c = -2.0 * stencil;
+        for (long i = 0; i + 1 < ns; ++i)
+            a1[i] = c * (qp[i + 2] + qp[i + 1]);
+        a1[ns - 1] = 0.0;
+        for (long i = 0; i + 2 < ns; ++i)
+            a2[i] = stencil * qp[i + 2];
+        a2[ns - 2] = a2[ns - 1] = 0.0;
+        const double *r = rhs[s];
+        double *xs = x[s];
+        for (long i = 0; i < ns; ++i)
+            xs[i] = r[i];
+        status[s] = 0;
+        if (ns > nmax)
+            nmax = ns;
+    }
+    for (long j = 0; j < nmax; ++j) {                         /* the factors, interleaved */
+        for (long s = 0; s < m; ++s) {
+            const long ns = n[s];
+            if (j >= ns || status[s])
+                continue;
+            const double *a0 = ab[s], *a1 = ab[s] + ns, *a2 = ab[s] + 2 * ns;
+            double *d = work[s], *l1 = work[s] + ns, *l2 = work[s] + 2 * ns;
+            double p1 = j >= 1 ? l1[j - 1] : 0.0;
+            double p2 = j >= 2 ? l2[j - 2] : 0.0;
+            double sum = a0[j] - p1 * p1 - p2 * p2;
+            if (!(sum > 0.0)) {
+                status[s] = j + 1;
+                ++failed;
+                continue;
+            }
+            double rt = sqrt(sum);
+            d[j] = rt;
+            double q = j >= 1 ? l2[j - 1] : 0.0;
+            l1[j] = j + 1 < ns ? (a1[j] - q * p1) / rt : 0.0;
+            l2[j] = j + 2 < ns ? a2[j] / rt : 0.0;
+        }
+    }
+    for (long j = 0; j < nmax; ++j) {                         /* L y = b */
+        for (long s = 0; s < m; ++s) {
+            const long ns = n[s];
+            if (j >= ns || status[s])
+                continue;
+            const double *d = work[s], *l1 = work[s] + ns, *l2 = work[s] + 2 * ns;
+            double *xs = x[s];
+            double v = xs[j];
+            if (j >= 1) v -= l1[j - 1] * xs[j - 1];
+            if (j >= 2) v -= l2[j - 2] * xs[j - 2];
+            xs[j] = v * (1.0 / d[j]);
+        }
+    }
+    for (long k = 0; k < nmax; ++k) {                         /* L^T x = y, from the last row of each */
+        for (long s = 0; s < m; ++s) {
+            const long ns = n[s];
+            if (k >= ns || status[s])
+                continue;
+            const long j = ns - 1 - k;
+            const double *d = work[s], *l1 = work[s] + ns, *l2 = work[s] + 2 * ns;
+            double *xs = x[s];
+            double v = xs[j];
+            if (j + 1 < ns) v -= l1[j] * xs[j + 1];
+            if (j + 2 < ns) v -= l2[j] * xs[j + 2];
+            xs[j] = v * (1.0 / d[j]);
+        }
+    }
+    for (long s = 0; s < m; ++s) {                            /* the derivative */
+        const long ns = n[s];
+        if (status[s])
+            continue;
+        const double two = par[6 * s + 5];
+        const double *xs = x[s];
+        double *g = grad[s];
+        for (long i = 1; i + 1 < ns; ++i)
+            g[i] = (xs[i + 1] - xs[i - 1]) / two;
+        g[0] = (-3.0 * xs[0] + 4.0 * xs[1] - xs[2]) / two;
+        g[ns - 1] = (3.0 * xs[ns - 1] - 4.0 * xs[ns - 2] + xs[ns - 3]) / two;
+    }
+    return failed;
+}
+
+
+#ifndef MG_TVR_GROUP
+#define MG_TVR_GROUP 4
+#endif
+
+long mg_tvr_steps(long m, const long *n, const double *par, const double *const *u, const double *const *rhs,
+                  const double *const *fw, double *const *ab, double *const *x, double *const *grad,
+                  double *const *work, long *status)
+{
+    /* groups of MG_TVR_GROUP signals: enough independent chains to overlap, few enough that
+     * their rows stay in the cache */
+    long failed = 0;
+    for (long s = 0; s < m; s += MG_TVR_GROUP) {
+        long k = m - s < MG_TVR_GROUP ? m - s : MG_TVR_GROUP;
+        failed += tvr_group(k, n + s, par + 6 * s, u + s, rhs + s, fw + s, ab + s, x + s, grad + s, work + s,
+                            status + s);
+    }
+    return failed;
+}

@@ -250,6 +250,19 @@ class Signals:
         self.n = self.time.size
         self.dt = _dt(app)
         self._cache: dict = {}
+        self._siblings: list = [self]
+
+    @staticmethod
+    def together(apps) -> list[Signals]:
+        """The :class:`Signals` of several applications (one fit task's) that smooth together:
+        the first request of a column's smoothing smooths that column of every one of them
+        at once (:func:`.tvr.smooth_many`, the same numbers as alone), and the quadratic
+        smoothing of an input with one factorisation for all of the same length and step."""
+        out = [Signals(app) for app in apps]
+        usable = [sig for sig in out if getattr(sig.app, "status", "ok") == "ok"]
+        for sig in usable:
+            sig._siblings = usable
+        return out
 
     def raw(self, column: str) -> np.ndarray:
         from modelgen.errors import UserError
@@ -263,13 +276,37 @@ class Signals:
         key = ("tvr", column, alpha, tol)
         if key not in self._cache:
             raw = self.raw(column)
-            try:
-                self._cache[key] = smooth(raw, self.dt, alpha, return_info=True, tol=tol, weights=_weights(raw))
-            except np.linalg.LinAlgError:
-                raise ApplicationFailure(f"the TV smoothing of {column!r} is numerically singular at the sampling step "
-                                 f"{self.dt:.3g} s with the weight {alpha:g} s^2 (is the time column in seconds? "
-                                 "else lower --alpha-mu / --alpha-T)") from None
-        return self._cache[key]
+            if len(self._siblings) > 1:
+                self._smooth_together(key, column, alpha, tol)
+            else:
+                try:
+                    self._cache[key] = smooth(raw, self.dt, alpha, return_info=True, tol=tol, weights=_weights(raw))
+                except np.linalg.LinAlgError as exc:
+                    self._cache[key] = exc
+        found = self._cache[key]
+        if isinstance(found, np.linalg.LinAlgError):
+            raise ApplicationFailure(f"the TV smoothing of {column!r} is numerically singular at the sampling step "
+                                     f"{self.dt:.3g} s with the weight {alpha:g} s^2 (is the time column in seconds? "
+                                     "else lower --alpha-mu / --alpha-T)") from None
+        if isinstance(found, BaseException):
+            raise found
+        return found
+
+    def _smooth_together(self, key, column: str, alpha: float, tol: float) -> None:
+        """TV smoothing of ``column`` for this application and every sibling that has the
+        column and has not smoothed it yet, in lockstep (:func:`.tvr.smooth_many`); each
+        result, or the exception :func:`.tvr.smooth` raises for it, into its cache."""
+        from .tvr import smooth_many
+
+        todo = [sig for sig in self._siblings if key not in sig._cache and hasattr(sig.app, column)]
+        if self not in todo:
+            todo.append(self)
+        jobs = []
+        for sig in todo:
+            raw = sig.raw(column)
+            jobs.append((raw, sig.dt, alpha, {"return_info": True, "tol": tol, "weights": _weights(raw)}))
+        for sig, result in zip(todo, smooth_many(jobs)):
+            sig._cache[key] = result
 
     def quadratic(self, column: str, tau: float) -> np.ndarray:
         key = ("quadratic", column, tau)

@@ -293,8 +293,7 @@ def fit_applications(apps, laws: dict, options=None, finish=None) -> list[dict]:
 
 def _fit_each(apps, laws: dict, opts: FitOptions, finish) -> list[dict]:
     out = []
-    for app in apps:
-        signals = Signals(app)
+    for app, signals in zip(apps, Signals.together(apps)):
         row = {}
         for name, law in laws.items():
             lacking = _absent_columns(app, law)

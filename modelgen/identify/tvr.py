@@ -64,8 +64,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solveh_banded
 
-__all__ = ["differentiate", "smooth", "smooth_quadratic", "TVRInfo", "response", "gradient_matrix", "solve_banded",
-           "noise_band"]
+__all__ = ["differentiate", "smooth", "smooth_many", "smooth_quadratic", "TVRInfo", "response", "gradient_matrix",
+           "solve_banded", "noise_band"]
 
 
 @functools.lru_cache(maxsize=1)
@@ -81,7 +81,8 @@ def _band_library() -> dict:
     try:
         _, _, fns = load_checked("mg_band", [csrc / "mg_band.c"], [csrc],
                                  {"mg_pentadiag_solve": [long, long] + [ptr] * 3,
-                                  "mg_pentadiag_noise_band": [long] + [ptr] * 4})
+                                  "mg_pentadiag_noise_band": [long] + [ptr] * 4,
+                                  "mg_tvr_steps": [long] + [ptr] * 10})
     except Exception:  # no usable compiler: LAPACK (the same solution, slower at this bandwidth)
         return {}
     for fn in fns.values():
@@ -346,42 +347,151 @@ def smooth(
     (u, w) each (n,) float64 — smoothed signal in ``[f]`` and derivative in ``[f]/s``;
     with ``return_info`` a third item, the :class:`TVRInfo`.
     """
-    f, fw = _check(signal, dt, alpha, weights)
-    n = f.size
-    centre, scale = _normalisation(f, fw)
-    if not scale > 1e-13 * max(abs(centre), np.finfo(float).tiny):  # constant up to rounding
-        u = np.full(n, centre)
-        w = np.zeros(n)
-        info = TVRInfo(0, True, 0.0, 0.0, 0.0)
-        return (u, w, info) if return_info else (u, w)
-    g = (f - centre) / scale
-    rhs = g if fw is None else fw * g
-    eps = (eps_rel / alpha) ** 2
-    stencil = alpha / dt**4
+    run = _Smoothing(signal, dt, alpha, eps_rel, tol, max_iter, weights)
+    _iterate([run])
+    return run.result(return_info)
 
-    u = _bridge(g, fw)
-    w = _gradient(u, dt)
-    change = np.inf
-    converged = False
-    it = 0
-    for it in range(1, max_iter + 1):  # noqa: B007  (the count is reported)
-        z = _second_difference(u, dt) * dt * dt  # unit-stencil second difference
-        q = 1.0 / np.sqrt(z * z / dt**4 + eps)
-        u = solve_banded(_system(q, n, stencil, fw), rhs)
-        w_new = _gradient(u, dt)
+
+def smooth_many(jobs) -> list:
+    """:func:`smooth` of several independent signals at once, with the same results:
+    ``jobs`` is a list of ``(signal, dt, alpha, options)`` (``options``: the keyword
+    arguments of :func:`smooth`); returns, per job, its result or the exception
+    :func:`smooth` raises for it (a bad argument, a system that is not positive definite).
+    The signals iterate in lockstep, each until its own stopping rule holds, and each step
+    of all of them is one compiled call whose Cholesky sweeps run interleaved (their
+    latency chains overlap: the smoothing of an application's columns and of the
+    applications of one fit task together)."""
+    out, runs = [], []
+    for signal, dt, alpha, options in jobs:
+        options = dict(options)
+        return_info = options.pop("return_info", False)
+        try:
+            run = _Smoothing(signal, dt, alpha, options.pop("eps_rel", 1e-2), options.pop("tol", 1e-4),
+                             options.pop("max_iter", 200), options.pop("weights", None), **options)
+        except Exception as exc:  # noqa: BLE001  (returned for its job: smooth raises it)
+            out.append(exc)
+            continue
+        run.return_info = return_info
+        out.append(run)
+        runs.append(run)
+    _iterate(runs)
+    return [o if isinstance(o, Exception) else (o.error or o.result(o.return_info)) for o in out]
+
+
+class _Smoothing:
+    """One signal's lagged-diffusivity iteration (:func:`smooth`): the normalised problem,
+    the current iterate ``u`` and derivative ``w``, and the stopping rule."""
+
+    def __init__(self, signal, dt, alpha, eps_rel, tol, max_iter, weights):
+        f, fw = _check(signal, dt, alpha, weights)
+        self.n = f.size
+        self.dt, self.alpha, self.tol, self.max_iter, self.fw = dt, alpha, tol, max_iter, fw
+        self.centre, self.scale = centre, scale = _normalisation(f, fw)
+        self.error = None
+        self.return_info = False
+        self.change, self.converged, self.it = np.inf, False, 0
+        if not scale > 1e-13 * max(abs(centre), np.finfo(float).tiny):  # constant up to rounding
+            self.done, self.constant = True, True
+            return
+        self.done, self.constant = max_iter < 1, False
+        g = (f - centre) / scale
+        self.g = g
+        self.rhs = g if fw is None else fw * g
+        self.eps = (eps_rel / alpha) ** 2
+        self.stencil = alpha / dt**4
+        self.u = _bridge(g, fw)
+        self.w = _gradient(self.u, dt)
+        self.buffers = None
+
+    def step_python(self) -> None:
+        """One step without the compiled routine (the NumPy expressions it reproduces)."""
+        dt = self.dt
+        z = _second_difference(self.u, dt) * dt * dt  # unit-stencil second difference
+        q = 1.0 / np.sqrt(z * z / dt**4 + self.eps)
+        try:
+            u = solve_banded(_system(q, self.n, self.stencil, self.fw), self.rhs)
+        except np.linalg.LinAlgError as exc:
+            self.error, self.done = exc, True
+            return
+        self.advance(u, _gradient(u, dt))
+
+    def advance(self, u: np.ndarray, w_new: np.ndarray) -> None:
+        """Take the step's iterate; stop on the tolerance or the guard."""
+        self.it += 1
         norm = _norm(w_new)
-        change = _norm(w_new - w) / norm if norm > 0 else 0.0
-        w = w_new
-        if change < tol:
-            converged = True
-            break
-    d2 = _second_difference(u, dt)
-    misfit = (u - g) ** 2 if fw is None else fw * (u - g) ** 2
-    functional = alpha * np.sum(np.sqrt(d2 * d2 + eps)) * dt + 0.5 * np.sum(misfit) * dt
-    info = TVRInfo(it, converged, float(change), float(functional), scale)
-    u_out = centre + scale * u
-    w_out = scale * w
-    return (u_out, w_out, info) if return_info else (u_out, w_out)
+        self.change = _norm(w_new - self.w) / norm if norm > 0 else 0.0
+        self.u, self.w = u, w_new
+        if self.change < self.tol:
+            self.converged, self.done = True, True
+        elif self.it >= self.max_iter:
+            self.done = True
+
+    def result(self, return_info: bool):
+        if self.error is not None:
+            raise self.error
+        n = self.n
+        if self.constant:
+            u, w = np.full(n, self.centre), np.zeros(n)
+            info = TVRInfo(0, True, 0.0, 0.0, 0.0)
+            return (u, w, info) if return_info else (u, w)
+        u, g, fw, dt, alpha = self.u, self.g, self.fw, self.dt, self.alpha
+        d2 = _second_difference(u, dt)
+        misfit = (u - g) ** 2 if fw is None else fw * (u - g) ** 2
+        functional = alpha * np.sum(np.sqrt(d2 * d2 + self.eps)) * dt + 0.5 * np.sum(misfit) * dt
+        info = TVRInfo(self.it, self.converged, float(self.change), float(functional), self.scale)
+        u_out = self.centre + self.scale * u
+        w_out = self.scale * self.w
+        return (u_out, w_out, info) if return_info else (u_out, w_out)
+
+
+def _iterate(runs: list) -> None:
+    """Step every run until each is done (compiled and interleaved where a compiler exists)."""
+    active = [r for r in runs if not r.done]
+    fn = _band_library().get("mg_tvr_steps")
+    while active:
+        if fn is None:
+            for r in active:
+                r.step_python()
+        else:
+            _compiled_steps(fn, active)
+        active = [r for r in active if not r.done]
+
+
+def _compiled_steps(fn, runs: list) -> None:
+    """One step of every run by one call of ``mg_tvr_steps`` (``csrc/mg_band.c``); a run
+    whose system is not positive definite is solved by LAPACK, as :func:`solve_banded` does."""
+    m = len(runs)
+    for r in runs:
+        if r.buffers is None:
+            n = r.n
+            ab, work = np.empty((3, n)), np.empty(4 * n + 2)
+            xs, gs = (np.empty(n), np.empty(n)), (np.empty(n), np.empty(n))
+            r.buffers = (ab, work, xs, gs)
+            r.par = (r.dt, r.dt * r.dt, r.dt**4, r.eps, r.stencil, 2.0 * r.dt)
+            r.fw_c = None if r.fw is None else np.ascontiguousarray(r.fw, dtype=np.float64)
+            r.static = (r.rhs.ctypes.data, 0 if r.fw_c is None else r.fw_c.ctypes.data, ab.ctypes.data,
+                        work.ctypes.data)
+    sizes = np.array([r.n for r in runs], dtype=np.int64)
+    par = np.array([r.par for r in runs], dtype=np.float64)
+    slot = [r.it % 2 for r in runs]
+    u = np.array([r.u.ctypes.data for r in runs], dtype=np.uintp)
+    static = np.array([r.static for r in runs], dtype=np.uintp)
+    x = np.array([r.buffers[2][k].ctypes.data for r, k in zip(runs, slot)], dtype=np.uintp)
+    grad = np.array([r.buffers[3][k].ctypes.data for r, k in zip(runs, slot)], dtype=np.uintp)
+    rhs, fw, ab, work = (np.ascontiguousarray(static[:, i]) for i in range(4))
+    status = np.zeros(m, dtype=np.int64)
+    fn(m, sizes.ctypes.data, par.ctypes.data, u.ctypes.data, rhs.ctypes.data, fw.ctypes.data, ab.ctypes.data,
+       x.ctypes.data, grad.ctypes.data, work.ctypes.data, status.ctypes.data)
+    for r, k, bad in zip(runs, slot, status.tolist()):
+        if bad:
+            try:
+                u_new = solveh_banded(r.buffers[0], r.rhs, lower=True, check_finite=False)
+            except np.linalg.LinAlgError as exc:
+                r.error, r.done = exc, True
+                continue
+            r.advance(u_new, _gradient(u_new, r.dt))
+        else:
+            r.advance(r.buffers[2][k], r.buffers[3][k])
 
 
 def differentiate(signal, dt: float, alpha: float, **options) -> np.ndarray:
