@@ -11,7 +11,7 @@
 
 #include <math.h>
 
-long mg_pentadiag_solve(long n, long nrhs, const double *ab, double *b, double *work)
+long mg_pentadiag_factor(long n, const double *ab, double *work)
 {
     const double *a0 = ab, *a1 = ab + n, *a2 = ab + 2 * n;
     double *d = work, *l1 = work + n, *l2 = work + 2 * n;   /* L[j][j], L[j+1][j], L[j+2][j] */
@@ -27,6 +27,14 @@ long mg_pentadiag_solve(long n, long nrhs, const double *ab, double *b, double *
         l1[j] = j + 1 < n ? (a1[j] - q * p1) / r : 0.0;
         l2[j] = j + 2 < n ? a2[j] / r : 0.0;
     }
+    return 0;
+}
+
+/* The two triangular sweeps with the factor of mg_pentadiag_factor (work, 3 n doubles):
+ * b (n, nrhs) row-major overwritten by the solution. */
+void mg_pentadiag_substitute(long n, long nrhs, const double *work, double *b)
+{
+    const double *d = work, *l1 = work + n, *l2 = work + 2 * n;
     for (long j = 0; j < n; ++j) {                            /* L y = b */
         double *x = b + j * nrhs;
         const double *x1 = j >= 1 ? b + (j - 1) * nrhs : 0;
@@ -51,6 +59,14 @@ long mg_pentadiag_solve(long n, long nrhs, const double *ab, double *b, double *
             x[k] = v * inv;
         }
     }
+}
+
+long mg_pentadiag_solve(long n, long nrhs, const double *ab, double *b, double *work)
+{
+    long bad = mg_pentadiag_factor(n, ab, work);
+    if (bad)
+        return bad;
+    mg_pentadiag_substitute(n, nrhs, work, b);
     return 0;
 }
 

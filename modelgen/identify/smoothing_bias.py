@@ -51,7 +51,7 @@ def frozen_system(u: np.ndarray, dt: float, alpha: float | None, scale: float, w
     :attr:`.tvr.TVRInfo.scale`), or for ``tau`` the quadratic smoother's (linear) system."""
     n = u.size
     if tau is not None:
-        return _tvr._system(np.ones(n - 2), n, tau**4 / dt**4, weights)
+        return _tvr._quadratic_system(n, tau**4 / dt**4, weights)
     if not scale > 0:
         return _tvr._system(np.zeros(n - 2), n, 0.0, weights)
     eps = (eps_rel / alpha) ** 2

@@ -82,7 +82,9 @@ def _band_library() -> dict:
         _, _, fns = load_checked("mg_band", [csrc / "mg_band.c"], [csrc],
                                  {"mg_pentadiag_solve": [long, long] + [ptr] * 3,
                                   "mg_pentadiag_noise_band": [long] + [ptr] * 4,
-                                  "mg_tvr_steps": [long] + [ptr] * 10})
+                                  "mg_tvr_steps": [long] + [ptr] * 10,
+                                  "mg_pentadiag_factor": [long] + [ptr] * 2,
+                                  "mg_pentadiag_substitute": [long, long] + [ptr] * 2})
     except Exception:  # no usable compiler: LAPACK (the same solution, slower at this bandwidth)
         return {}
     for fn in fns.values():
@@ -111,6 +113,9 @@ def solve_banded(ab: np.ndarray, b: np.ndarray) -> np.ndarray:
     fn = _pentadiagonal() if ab.shape[0] == 3 else None
     if fn is None:
         return solveh_banded(ab, b, lower=True, check_finite=False)
+    factor = _FACTORS.get(id(ab))
+    if factor is not None and factor[0] is ab and np.shape(b)[0] == ab.shape[1] and np.ndim(b) <= 2:
+        return _substitute(factor[1], b)
     a = np.ascontiguousarray(ab, dtype=np.float64)
     x = np.array(b, dtype=np.float64, order="C")
     n = a.shape[1]
@@ -119,6 +124,46 @@ def solve_banded(ab: np.ndarray, b: np.ndarray) -> np.ndarray:
     work = np.empty(3 * n)
     if fn(n, 1 if x.ndim == 1 else x.shape[1], a.ctypes.data, x.ctypes.data, work.ctypes.data):
         return solveh_banded(ab, b, lower=True, check_finite=False)
+    return x
+
+
+#: factors of the quadratic smoothers' matrices (:func:`_quadratic_system`): id -> (matrix, factor)
+_FACTORS: dict = {}
+
+
+@functools.lru_cache(maxsize=8)
+def _shared_quadratic(n: int, scale: float) -> np.ndarray:
+    """The quadratic smoother's matrix ``I + scale D2ᵀD2`` (lower band form (3, n),
+    read-only), made and factorised once per length and scale: every application of one
+    length and step, and each of the fit's solves with it (the smoothing, the bias
+    correction, the score covariance), use the same. Its factor is the compiled sweep's, so
+    a solve with it gives the numbers of :func:`solve_banded` on a fresh copy."""
+    ab = _system(np.ones(n - 2), n, scale)
+    ab.flags.writeable = False
+    fns = _band_library()
+    if "mg_pentadiag_factor" in fns and "mg_pentadiag_substitute" in fns:
+        work = np.empty(3 * n)
+        if not fns["mg_pentadiag_factor"](n, ab.ctypes.data, work.ctypes.data):
+            if len(_FACTORS) >= 8:
+                _FACTORS.clear()
+            _FACTORS[id(ab)] = (ab, work)
+    return ab
+
+
+def _quadratic_system(n: int, scale: float, w: np.ndarray | None) -> np.ndarray:
+    """``_system(ones, n, scale, w)`` of a quadratic smoother; without weights the shared,
+    factorised matrix (:func:`_shared_quadratic`)."""
+    if w is None and n >= 3:
+        return _shared_quadratic(int(n), float(scale))
+    return _system(np.ones(n - 2), n, scale, w)
+
+
+def _substitute(work: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The solution for ``b`` (n,) or (n, k) with a stored factor (``mg_pentadiag_substitute``)."""
+    x = np.array(b, dtype=np.float64, order="C")
+    n = work.size // 3
+    _band_library()["mg_pentadiag_substitute"](n, 1 if x.ndim == 1 else x.shape[1], work.ctypes.data,
+                                               x.ctypes.data)
     return x
 
 
@@ -517,9 +562,8 @@ def smooth_quadratic(signal, dt: float, tau: float, weights=None) -> np.ndarray:
     """
     f, w = _check(signal, dt, tau, weights)
     n = f.size
-    q = np.ones(n - 2)
     rhs = f if w is None else w * f
-    return solve_banded(_system(q, n, tau**4 / dt**4, w), rhs)
+    return solve_banded(_quadratic_system(n, tau**4 / dt**4, w), rhs)
 
 
 # --- non-uniform grids ------------------------------------------------------------------
@@ -649,7 +693,7 @@ def response(u, dt: float, alpha: float | None, scale: float = 1.0, weights=None
     n = u.size
     w = None if weights is None else np.asarray(weights, dtype=np.float64)
     if tau is not None:
-        return _system(np.ones(n - 2), n, tau**4 / dt**4, w)
+        return _quadratic_system(n, tau**4 / dt**4, w)
     if not scale > 0:
         return _system(np.zeros(n - 2), n, 0.0, w)
     eps = (eps_rel / alpha) ** 2
