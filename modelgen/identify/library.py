@@ -145,7 +145,12 @@ def monomials(values: dict[str, np.ndarray], variables, exponents) -> np.ndarray
             n = col.shape[0]
     if n is None:
         n = np.asarray(next(iter(values.values()))).shape[0]
-    return np.column_stack([np.ones(n) if c is None else c for c in cols])
+    if not cols or any(c is not None and c.ndim != 1 for c in cols):
+        return np.column_stack([np.ones(n) if c is None else c for c in cols])
+    out = np.empty((n, len(cols)))      # what column_stack makes, without its per-column checks
+    for k, c in enumerate(cols):
+        out[:, k] = 1.0 if c is None else c
+    return out
 
 
 def shift_expansion(exponents, n_states: int):
