@@ -56,3 +56,30 @@ def test_a_bad_signal_is_its_own_jobs_error_not_the_others():
     assert np.array_equal(out[0][0], tvr.smooth(*good[:3])[0]) and np.array_equal(out[2][1], out[0][1])
     with pytest.raises(UserError, match="at least 3 samples"):
         tvr.smooth(np.ones(2), 0.01, 0.05)
+
+
+def test_a_fit_tasks_applications_smoothed_together_give_the_fits_of_each_alone():
+    from modelgen import load_model
+    from modelgen.data import Application, synth
+    from modelgen.identify.base import Signals
+    from modelgen.identify.fit import estimate, prepare
+
+    proc = synth.generate(6, seed=11, duration=30.0)
+    m = proc.measured
+    apps = [Application(id=i + 1, time=proc.time[i], mu=m["mu"][i].copy(), temperature=m["temperature"][i],
+                        normal_force=m["normal_force"][i], velocity=m["velocity"][i], rate_hz=100.0)
+            for i in range(proc.time.shape[0])]
+    apps[2].mu[100:130] = np.nan          # a dropout: fidelity weights in that application's smoothing
+    law = prepare(load_model("hoffmann_ostermeyer").symbolic.friction_law)
+    together = Signals.together(apps)
+    assert len(together[0]._siblings) > 1
+    for app, signals in zip(apps, together):
+        a = estimate(app, law, None, signals).result()
+        b = estimate(app, law, None, Signals(app)).result()
+        assert (a.status, a.reason) == (b.status, b.reason)
+        assert np.array_equal(np.array(list(a.params.values())), np.array(list(b.params.values())), equal_nan=True)
+        assert a.diagnostics.keys() == b.diagnostics.keys()
+        assert {k: v for k, v in a.diagnostics.items() if not isinstance(v, float)} == \
+            {k: v for k, v in b.diagnostics.items() if not isinstance(v, float)}
+        assert all(np.array_equal(a.diagnostics[k], b.diagnostics[k], equal_nan=True) for k in a.diagnostics
+                   if isinstance(a.diagnostics[k], float))
