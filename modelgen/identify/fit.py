@@ -293,7 +293,7 @@ def fit_applications(apps, laws: dict, options=None, finish=None) -> list[dict]:
 
 def _fit_each(apps, laws: dict, opts: FitOptions, finish) -> list[dict]:
     out = []
-    for app, signals in zip(apps, Signals.together(apps)):
+    for app, signals in _smoothed_together(apps):
         row = {}
         for name, law in laws.items():
             lacking = _absent_columns(app, law)
@@ -310,6 +310,25 @@ def _fit_each(apps, laws: dict, opts: FitOptions, finish) -> list[dict]:
                 row[name] = finish(name, _FailedEstimator(law, opts, record)) if finish is not _result else record
         out.append(row)
     return out
+
+
+#: applications whose signals smooth together (:meth:`Signals.together`) when fitted in
+#: this process: a fit task's chunk (16), or this many of a stream of applications
+TOGETHER = 16
+
+
+def _smoothed_together(apps):
+    """``(application, Signals)`` pairs, in order, the signals of up to :data:`TOGETHER`
+    consecutive applications smoothing together (the same numbers as alone); ``apps`` may be
+    a stream (read :data:`TOGETHER` at a time)."""
+    from itertools import islice
+
+    it = iter(apps)
+    while True:
+        group = list(islice(it, TOGETHER))
+        if not group:
+            return
+        yield from zip(group, Signals.together(group))
 
 
 def _absent_columns(app, law: PreparedLaw) -> str:
