@@ -38,6 +38,7 @@ standard error, docs/identification.md *Standard errors*).
 from __future__ import annotations
 
 import numpy as np
+from .library import monomials
 from .tvr import gradient_matrix, noise_band, solve_banded
 
 __all__ = ["equation_error_meat", "library_slopes", "regressor_noise_bias", "regressor_noise_bias_sampled",
@@ -60,6 +61,7 @@ def library_slopes(lib, values: dict, smoothers: dict, noise: dict) -> dict:
     smoothed variable with noise (the columns whose noise enters the scores and the bias):
     computed once per fit for :func:`equation_error_meat` and :func:`regressor_noise_bias`."""
     slopes = {}
+    shortcut = _bounded(lib, values)
     for name in smoothers:
         if not noise.get(name, 0.0) > 0 or name not in values:
             continue
@@ -68,8 +70,34 @@ def library_slopes(lib, values: dict, smoothers: dict, noise: dict) -> dict:
         plus, minus = dict(values), dict(values)
         plus[name], minus[name] = x + h, x - h
         for j in range(len(lib.states)):
-            slopes[name, j] = (lib.evaluate(plus, j) - lib.evaluate(minus, j)) / (2.0 * h)
+            if not shortcut:
+                slopes[name, j] = (lib.evaluate(plus, j) - lib.evaluate(minus, j)) / (2.0 * h)
+                continue
+            # the terms without the variable are equal in plus and minus: their slope is 0.0
+            # exactly, so only the terms with it are evaluated (the same numbers)
+            exponents = lib.rates[j].exponents
+            v = lib.variables.index(name) if name in lib.variables else -1
+            uses = [k for k, e in enumerate(exponents) if v >= 0 and e[v]]
+            out = np.zeros((x.size, len(exponents)))
+            if uses:
+                terms = [exponents[k] for k in uses]
+                up, down = monomials(plus, lib.variables, terms), monomials(minus, lib.variables, terms)
+                out[:, uses] = (up - down) / (2.0 * h)
+            slopes[name, j] = out
     return slopes
+
+
+def _bounded(lib, values: dict) -> bool:
+    """Every library term is finite on ``values`` and on their ±h shifts without evaluating
+    it: every variable finite and below 1e60 in size, every term of degree at most 4 (so no
+    product overflows and an unused term's difference is 0.0, not NaN)."""
+    if any(sum(e) > 4 for rate in lib.rates for e in rate.exponents):
+        return False
+    for name in lib.variables:
+        x = values.get(name)
+        if x is None or not np.all(np.abs(x) < 1e60):
+            return False
+    return True
 
 
 def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.ndarray, smoothers: dict,
