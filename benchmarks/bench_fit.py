@@ -12,9 +12,17 @@ virtual environment holding the previous implementation, or a script that runs t
 environment's python on another checkout), interleaved with the current one so that both
 see the same load; prints the ratios baseline / current and whether both wrote the same
 ``parameters.csv``. ``--jobs N``: every run with ``--jobs N`` (default: the command's
-default, which starts a second worker process only when a CPU is free). Usage::
+default, which starts a second worker process only when a CPU is free).
 
-    python benchmarks/bench_fit.py [--repeat 3] [--jobs N] [--baseline-python PY] [--refine]
+``--identification``: instead, the study's identification stage in one process — both
+default models (Coulomb and Ostermeyer) fitted to every application with the band refits,
+the study's tasks of 16 applications (``modelgen.uq.tasks.fit_chunk``) — timed by the CPU
+time of that process (best of 3 passes; the import and the data are not in it), which a
+busy machine disturbs far less than the wall time; with ``--baseline-python`` interleaved,
+with the ratio and whether every record (status, parameters, band refits, covariance,
+adequacy) is the same to the last bit. Usage::
+
+    python benchmarks/bench_fit.py [--repeat 3] [--jobs N] [--baseline-python PY] [--refine] [--identification]
 """
 
 from __future__ import annotations
@@ -60,6 +68,64 @@ def fit_once(python: str, data: Path, out: Path, args) -> dict:
             "statuses": dict(statuses), "text": text}
 
 
+_IDENTIFICATION = r"""
+import hashlib, pickle, sys, time
+from modelgen.data import default_procedure, open_procedure
+from modelgen.runtime.executor import chunks
+from modelgen.uq.tasks import fit_chunk, prepared_law
+from modelgen.workspace import Workspace
+names = ("hoffmann_coulomb", "hoffmann_ostermeyer")
+apps = list(open_procedure(default_procedure()).applications())
+ws = Workspace(names)
+laws = {n: prepared_law(ws, ws.model(n)) for n in names}
+tasks = [(laws, part, (0.0, 0.25, 0.5, 0.75, 1.0), None) for part in chunks(apps, 16)]
+fit_chunk(tasks[0])
+best = float("inf")
+for _ in range(3):
+    t = time.process_time()
+    out = [rec for task in tasks for rec in fit_chunk(task)]
+    best = min(best, time.process_time() - t)
+key = [(r.model, r.application, r.status, r.reason, sorted(r.params.items()), sorted(r.coulomb.items()),
+        sorted(r.bands.items()), sorted(r.adequacy.items()),
+        None if r.grid_params is None else r.grid_params.tobytes(),
+        None if r.covariance is None else r.covariance.tobytes()) for r in out]
+print(best, len(apps), hashlib.sha256(pickle.dumps(key)).hexdigest())
+"""
+
+
+def identification_once(python: str) -> dict:
+    """The identification stage's CPU time in one child process, and its records' digest."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    done = subprocess.run([python, "-c", _IDENTIFICATION], env=env, cwd=tempfile.gettempdir(),
+                          capture_output=True, text=True)
+    if done.returncode != 0:
+        sys.exit(f"{python}: the identification failed: {done.stderr.strip()[-500:]}")
+    cpu, n, digest = done.stdout.split()[-3:]
+    return {"cpu": float(cpu), "n": int(n), "digest": digest}
+
+
+def identification(args) -> None:
+    impls = {"current": sys.executable}
+    if args.baseline_python:
+        impls["baseline"] = args.baseline_python
+    runs = {name: [] for name in impls}
+    print(f"start: {_load()}", flush=True)
+    for _ in range(args.repeat):
+        for name, python in impls.items():
+            runs[name].append(identification_once(python))
+    print(f"end: {_load()}")
+    cur = statistics.median(r["cpu"] for r in runs["current"])
+    each = ", ".join(f"{r['cpu']:.2f}" for r in runs["current"])
+    print(f"identification in one process, {runs['current'][0]['n']} applications x 2 models: {cur:.2f} s CPU "
+          f"(median of {args.repeat}: {each}; each the best of 3 passes)")
+    if "baseline" in runs:
+        base = statistics.median(r["cpu"] for r in runs["baseline"])
+        pairs = ", ".join(f"{b['cpu'] / c['cpu']:.2f}" for b, c in zip(runs["baseline"], runs["current"]))
+        same = len({r["digest"] for rs in runs.values() for r in rs}) == 1
+        print(f"baseline {base:.2f} s CPU: {base / cur:.2f}x (pairs {pairs}); records "
+              f"{'identical' if same else 'DIFFERENT'}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=None, help="`modelgen fit --jobs N` (default: the command's)")
@@ -67,7 +133,11 @@ def main():
     ap.add_argument("--refine", action="store_true")
     ap.add_argument("--repeat", type=int, default=3, help="runs per implementation (medians; default 3)")
     ap.add_argument("--baseline-python", default=None, help="python of an installation of the previous version")
+    ap.add_argument("--identification", action="store_true",
+                    help="the study's identification stage in one process, by CPU time (module doc)")
     args = ap.parse_args()
+    if args.identification:
+        return identification(args)
     from modelgen.data import default_procedure
 
     data = default_procedure()
