@@ -27,3 +27,17 @@ def test_the_study_decides_large_before_reading_the_data(tmp_path):
     assert not _large(str(tmp_path / "missing.csv"))      # the reader reports it, not this
     assert _large(list(range(AUTO_MIN_APPLICATIONS)))     # an opened procedure: its applications
     assert not _large(list(range(AUTO_MIN_APPLICATIONS - 1)))
+
+
+def test_where_worker_processes_cannot_be_made_the_default_runs_here(monkeypatch):
+    from modelgen.runtime import executor
+
+    def no_semaphores(workers):
+        raise OSError(38, "Function not implemented")
+
+    monkeypatch.setattr(executor, "auto_workers", lambda large: 2)
+    monkeypatch.setattr(executor, "ProcessExecutor", no_semaphores)
+    with executor.auto_executor(True) as ex:
+        assert ex.kind == "in-process" and ex.map(abs, [-2]) == [2]
+    monkeypatch.setattr(executor, "auto_workers", lambda large: 1)
+    assert executor.auto_executor(True).kind == "in-process"

@@ -133,19 +133,21 @@ def _fit(source, column_map, reading, model_obj, jobs, options, discover, discov
                  open_procedure(source if source else default_procedure(), columns=column_map, options=reading))
     prepared = with_values(prepare(law), values or {})
     procedure.require_usable()
-    from ..runtime.executor import AUTO_MIN_APPLICATIONS, Executor, ProcessExecutor, auto_workers
+    from ..runtime.executor import AUTO_MIN_APPLICATIONS, Executor, ProcessExecutor, auto_executor
 
     if jobs is None:
-        workers = auto_workers(len(procedure) >= AUTO_MIN_APPLICATIONS)
+        chosen = auto_executor(len(procedure) >= AUTO_MIN_APPLICATIONS)
     else:
         workers = opt.usable_cpus() if jobs == 0 else jobs
+        chosen = Executor() if workers == 1 else ProcessExecutor(workers)
+    workers = chosen.workers
     from ..runtime.progress import Stages
 
     # a bar on a terminal; without one, progress lines for the steps that last (the start and
     # end lines at DEBUG: a short fit's output stays its result line, which scripts parse)
     stages = Stages(quiet=quiet, announce=logging.DEBUG)
     found = None
-    with (Executor() if workers == 1 else ProcessExecutor(workers)) as executor:
+    with chosen as executor:
         tasks = -(-len(procedure) // FIT_CHUNK)
         with stages.stage(f"fit {law.name}", total=tasks, unit="chunk") as advance:
             fits = fit_procedure(procedure, prepared, executor=executor, options=FitOptions(**options),

@@ -97,7 +97,7 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     from ..uq.tasks import warm_worker
     from ..report.pool import FigurePool
     from ..report.write import prefetch_figures, summary_json, write_outputs
-    from ..runtime.executor import auto_workers, make_executor
+    from ..runtime.executor import auto_executor, make_executor
     from ..runtime.progress import Stages
     from ..uq.plan import plan_study
     from ..uq.study import StudyOptions, run_plan
@@ -139,9 +139,9 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     # at once, one after the other, and use the other core meanwhile. With figures in the figure
     # cache they start only for the first figure that is not there.
     with StagedFolder(out_dir, "run", inputs=inputs) as staging, FigurePool(start=False) as figure_pool:
-        if workers is None and address is None:
-            workers = auto_workers(_large(data))
-        with make_executor(workers=workers, scheduler=address, timeout=scheduler_timeout) as executor:
+        chosen = (auto_executor(_large(data)) if workers is None and address is None else
+                  make_executor(workers=workers, scheduler=address, timeout=scheduler_timeout))
+        with chosen as executor:
             if executor.kind == "processes":
                 stages.after("identification", figure_pool.start_unless_cached)
             else:

@@ -221,6 +221,18 @@ def auto_workers(large: bool, cpus: int | None = None, load: float | None = None
     return 2 if load < cpus - 0.5 else 1
 
 
+def auto_executor(large: bool) -> Executor:
+    """The executor when none is asked for: :func:`auto_workers` local processes, or this
+    process where that is one or where worker processes cannot be created here (no
+    semaphores in a sandbox: the work then runs here instead of failing)."""
+    if auto_workers(large) < 2:
+        return Executor()
+    try:
+        return ProcessExecutor(2)
+    except (OSError, ImportError, NotImplementedError):
+        return Executor()
+
+
 def make_executor(workers: int | None = None, scheduler: str | None = None, timeout: float = 10.0) -> Executor:
     """In-process (default), ``workers`` > 1 local processes, or a Dask scheduler address."""
     if workers is not None and scheduler is not None:
