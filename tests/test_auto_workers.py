@@ -1,15 +1,17 @@
 """The default number of local workers of ``modelgen run`` / ``modelgen fit``: two for large
-work when a CPU is free, else the fits stay in this process."""
+work on an idle machine, else the fits stay in this process."""
 
 from modelgen.commands.run import _large
 from modelgen.runtime.executor import AUTO_MIN_APPLICATIONS, AUTO_MIN_BYTES, auto_workers
 
 
-def test_two_workers_only_for_large_work_on_a_machine_with_a_free_cpu():
+def test_two_workers_only_for_large_work_on_an_idle_machine():
     assert auto_workers(True, cpus=2, load=0.2) == 2
-    assert auto_workers(True, cpus=2, load=1.49) == 2
-    assert auto_workers(True, cpus=2, load=1.5) == 1      # the other CPU is taken
+    assert auto_workers(True, cpus=2, load=0.49) == 2
+    assert auto_workers(True, cpus=2, load=0.5) == 1      # another program about: they lose there
+    assert auto_workers(True, cpus=2, load=1.3) == 1
     assert auto_workers(True, cpus=2, load=3.0) == 1
+    assert auto_workers(True, cpus=4, load=2.0) == 2
     assert auto_workers(False, cpus=2, load=0.0) == 1     # small work: start-up would dominate
     assert auto_workers(True, cpus=1, load=0.0) == 1
     assert auto_workers(True, cpus=16, load=4.0) == 2     # never more than two by default

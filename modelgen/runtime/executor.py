@@ -193,15 +193,19 @@ def _failed_future(exc: BaseException) -> concurrent.futures.Future:
 #: about 0.6 s of start-up against about 10 ms per application and model on one core
 AUTO_MIN_APPLICATIONS = 100
 AUTO_MIN_BYTES = 16 << 20
+#: a default second worker only on an idle machine: one-minute load average below the CPUs
+#: minus this. Measured on 2 cores (docs/study.md): two workers won where no other program
+#: ran, and lost with one other CPU-bound program running (load 1.2-2.3) and at 2.5-7.7
+AUTO_IDLE_MARGIN = 1.5
 
 
 def auto_workers(large: bool, cpus: int | None = None, load: float | None = None) -> int:
     """The number of local worker processes when none is given: two when the work is
-    ``large`` and the machine has a CPU to spare — at least two usable CPUs and a one-minute
-    load average below ``cpus - 0.5`` (``os.getloadavg``; ``load`` overrides it) — else 1
-    (in this process). Never more than two: the fits' chunks are small, and a third worker
-    on a machine with more CPUs gains less than its start-up. The numbers do not depend on
-    it (every executor gives the same results)."""
+    ``large`` and the machine is idle — at least two usable CPUs and a one-minute load
+    average below ``cpus - AUTO_IDLE_MARGIN`` (``os.getloadavg``; ``load`` overrides it), on
+    two CPUs below 0.5 — else 1 (in this process). Never more than two: the fits' chunks are
+    small, and a third worker on a machine with more CPUs gains less than its start-up. The
+    numbers do not depend on it (every executor gives the same results)."""
     import os
 
     if not large:
@@ -218,7 +222,7 @@ def auto_workers(large: bool, cpus: int | None = None, load: float | None = None
             load = os.getloadavg()[0]
         except (AttributeError, OSError):   # no load average on this platform: stay in this process
             return 1
-    return 2 if load < cpus - 0.5 else 1
+    return 2 if load < cpus - AUTO_IDLE_MARGIN else 1
 
 
 def auto_executor(large: bool) -> Executor:
