@@ -5,7 +5,34 @@ from modelgen.commands.run import _large
 from modelgen.runtime.executor import AUTO_MIN_APPLICATIONS, AUTO_MIN_BYTES, auto_workers
 
 
-def test_two_workers_only_for_large_work_on_an_idle_machine():
+def test_two_workers_only_where_the_other_programs_leave_a_cpu_free():
+    assert auto_workers(True, cpus=2, busy=0.1) == 2
+    assert auto_workers(True, cpus=2, busy=0.6) == 1      # another CPU-bound program: two lose there
+    assert auto_workers(True, cpus=2, busy=1.0, load=0.0) == 1
+    assert auto_workers(True, cpus=4, busy=2.0) == 2
+
+
+def test_the_cpus_other_programs_keep_busy_exclude_this_process():
+    import os
+    import time
+
+    from modelgen.runtime import executor
+
+    start = executor._cpu_sample()
+    if start is None:                                    # no /proc/stat: the load average decides
+        assert executor.others_busy(start) is None
+        return
+    assert executor.others_busy(executor._cpu_sample()) is None       # a window under 0.1 s
+    t = time.monotonic()
+    while time.monotonic() - t < 0.3:                    # this process busy: not counted
+        pass
+    busy = executor.others_busy(start)
+    own = executor._cpu_sample()[2] - start[2]
+    assert own > 0.2                                     # the loop above, in this process's counter
+    assert busy is not None and 0.0 <= busy <= os.cpu_count() + 0.1
+
+
+def test_without_a_cpu_measurement_the_load_average_decides():
     assert auto_workers(True, cpus=2, load=0.2) == 2
     assert auto_workers(True, cpus=2, load=0.49) == 2
     assert auto_workers(True, cpus=2, load=0.5) == 1      # another program about: they lose there

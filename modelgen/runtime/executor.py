@@ -193,19 +193,58 @@ def _failed_future(exc: BaseException) -> concurrent.futures.Future:
 #: about 0.6 s of start-up against about 10 ms per application and model on one core
 AUTO_MIN_APPLICATIONS = 100
 AUTO_MIN_BYTES = 16 << 20
-#: a default second worker only on an idle machine: one-minute load average below the CPUs
-#: minus this. Measured on 2 cores (docs/study.md): two workers won where no other program
-#: ran, and lost with one other CPU-bound program running (load 1.2-2.3) and at 2.5-7.7
+#: a default second worker only where the other programs leave a CPU free: they use less than
+#: the CPUs minus this (on 2 CPUs: less than half a CPU). Measured on 2 cores (docs/study.md):
+#: two workers won where no other program ran, and lost with one other CPU-bound program
+#: running (load 1.2-2.3) and at load 2.5-7.7
 AUTO_IDLE_MARGIN = 1.5
 
 
-def auto_workers(large: bool, cpus: int | None = None, load: float | None = None) -> int:
+def _cpu_sample():
+    """``(monotonic s, busy CPU-seconds of the machine, CPU-seconds of this process)`` from
+    ``/proc/stat`` and ``os.times``, or None where there is no ``/proc/stat``."""
+    import os
+    import time
+
+    try:
+        with open("/proc/stat") as fh:
+            fields = fh.readline().split()
+        if not fields or fields[0] != "cpu":
+            return None
+        ticks = [int(x) for x in fields[1:9]]
+        idle = ticks[3] + (ticks[4] if len(ticks) > 4 else 0)          # idle + iowait
+        own = os.times()
+        return time.monotonic(), (sum(ticks) - idle) / os.sysconf("SC_CLK_TCK"), own.user + own.system
+    except (OSError, ValueError, IndexError, AttributeError):
+        return None
+
+
+#: the machine's CPU counters when this module was imported (a command imports it first): the
+#: start of the window :func:`others_busy` measures
+_STARTED = _cpu_sample()
+
+
+def others_busy(since=None) -> float | None:
+    """How many CPUs the other programs kept busy since ``since`` (a :func:`_cpu_sample`;
+    default: this module's import, the command's start): the machine's busy CPU time less this
+    process's, over the wall time. Unlike the load average it does not count this user's
+    previous runs that have ended. None without ``/proc/stat`` or for a window under 0.1 s."""
+    a, b = since or _STARTED, _cpu_sample()
+    if a is None or b is None or b[0] - a[0] < 0.1:
+        return None
+    return max(0.0, ((b[1] - a[1]) - (b[2] - a[2])) / (b[0] - a[0]))
+
+
+def auto_workers(large: bool, cpus: int | None = None, load: float | None = None,
+                 busy: float | None = None) -> int:
     """The number of local worker processes when none is given: two when the work is
-    ``large`` and the machine is idle — at least two usable CPUs and a one-minute load
-    average below ``cpus - AUTO_IDLE_MARGIN`` (``os.getloadavg``; ``load`` overrides it), on
-    two CPUs below 0.5 — else 1 (in this process). Never more than two: the fits' chunks are
-    small, and a third worker on a machine with more CPUs gains less than its start-up. The
-    numbers do not depend on it (every executor gives the same results)."""
+    ``large`` and the other programs leave a CPU free — at least two usable CPUs, and the
+    CPUs the other programs kept busy since the command started (:func:`others_busy`;
+    ``busy`` overrides it) below ``cpus - AUTO_IDLE_MARGIN``, on two CPUs below half a CPU;
+    where that is not measurable, the one-minute load average (``os.getloadavg``; ``load``
+    overrides it) below the same bound — else 1 (in this process). Never more than two: the
+    fits' chunks are small, and a third worker on a machine with more CPUs gains less than
+    its start-up. The numbers do not depend on it (every executor gives the same results)."""
     import os
 
     if not large:
@@ -217,6 +256,10 @@ def auto_workers(large: bool, cpus: int | None = None, load: float | None = None
             cpus = os.cpu_count() or 1
     if cpus < 2:
         return 1
+    if busy is None and load is None:
+        busy = others_busy()
+    if busy is not None:
+        return 2 if busy < cpus - AUTO_IDLE_MARGIN else 1
     if load is None:
         try:
             load = os.getloadavg()[0]
