@@ -28,8 +28,8 @@ TVR_WEIGHT = opt.TVR_WEIGHT
               help="Map documented column names to the file's, e.g. mu=COF,temperature=T_disc.")
 @click.option("--jobs", type=opt.workers_type(0), default=None,
               help=f"Worker processes (1: in this process; 0: one per usable CPU; at most {opt.max_workers()}). "
-                   "Default: 2 for a procedure of 100 applications or more on an idle machine (load average "
-                   "below the CPUs - 1.5), else 1; the numbers are the same.")
+                   "Default: 2 for a procedure of 100 applications or more when the other programs leave a "
+                   "CPU free, else 1; the numbers are the same.")
 @click.option("--refine", is_flag=True, help="Refine each fit by output error (simulate and match, casadi).")
 @click.option("--strategy", type=opt.Choices(opt.fit_strategies),
               default="auto", show_default=True, help="Identification strategy (auto: from the law and the data).")

@@ -29,8 +29,8 @@ from .reading import data_source, read_options, reader_options
 @click.option("--seed", type=opt.SEED, default=0, show_default=True, help="Seed of bootstrap and Monte Carlo.")
 @click.option("--workers", type=opt.workers_type(), default=None,
               help=f"Run per-application work in N local processes (1..{opt.max_workers()}: the usable CPUs). "
-                   "Default: 2 for a large procedure on an idle machine (load average below the CPUs - 1.5), "
-                   "else 1 (in this process); the numbers are the same.")
+                   "Default: 2 for a large procedure when the other programs leave a CPU free, else 1 (in "
+                   "this process); the numbers are the same.")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Run per-application work on a dask.distributed scheduler, e.g. tcp://host:8786.")
 @click.option("--scheduler-timeout", type=opt.SCHEDULER_TIMEOUT, default=10.0, show_default=True,
