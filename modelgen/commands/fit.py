@@ -6,6 +6,7 @@ import logging
 
 import click
 
+from ..runtime import executor as _executor  # noqa: F401  (its import starts the window of others_busy)
 from . import options as opt
 from .reading import data_source, read_options, reader_options
 
@@ -25,8 +26,10 @@ TVR_WEIGHT = opt.TVR_WEIGHT
                    "be new, empty or an unchanged output of an earlier fit, and hold none of the inputs.")
 @click.option("--columns", default=None, metavar="NAME=COLUMN,...",
               help="Map documented column names to the file's, e.g. mu=COF,temperature=T_disc.")
-@click.option("--jobs", type=opt.workers_type(0), default=1, show_default=True,
-              help=f"Worker processes (1: in this process; 0: one per usable CPU; at most {opt.max_workers()}).")
+@click.option("--jobs", type=opt.workers_type(0), default=None,
+              help=f"Worker processes (1: in this process; 0: one per usable CPU; at most {opt.max_workers()}). "
+                   "Default: 2 for a procedure of 100 applications or more when the other programs leave a "
+                   "CPU free, else 1; the numbers are the same.")
 @click.option("--refine", is_flag=True, help="Refine each fit by output error (simulate and match, casadi).")
 @click.option("--strategy", type=opt.Choices(opt.fit_strategies),
               default="auto", show_default=True, help="Identification strategy (auto: from the law and the data).")
@@ -132,15 +135,21 @@ def _fit(source, column_map, reading, model_obj, jobs, options, discover, discov
     procedure = (source if not isinstance(source, str | type(None)) else
                  open_procedure(source if source else default_procedure(), columns=column_map, options=reading))
     procedure.require_usable()
-    workers = opt.usable_cpus() if jobs == 0 else jobs
-    from ..runtime.executor import Executor, ProcessExecutor
+    from ..runtime.executor import AUTO_MIN_APPLICATIONS, Executor, ProcessExecutor, auto_executor
+
+    if jobs is None:
+        chosen = auto_executor(len(procedure) >= AUTO_MIN_APPLICATIONS)
+    else:
+        workers = opt.usable_cpus() if jobs == 0 else jobs
+        chosen = Executor() if workers == 1 else ProcessExecutor(workers)
+    workers = chosen.workers
     from ..runtime.progress import Stages
 
     # a bar on a terminal; without one, progress lines for the steps that last (the start and
     # end lines at DEBUG: a short fit's output stays its result line, which scripts parse)
     stages = Stages(quiet=quiet, announce=logging.DEBUG)
     found = None
-    with (Executor() if workers == 1 else ProcessExecutor(workers)) as executor:
+    with chosen as executor:
         tasks = -(-len(procedure) // FIT_CHUNK)
         with stages.stage(f"fit {law.name}", total=tasks, unit="chunk") as advance:
             fits = fit_procedure(procedure, prepared, executor=executor, options=FitOptions(**options),
