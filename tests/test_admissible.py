@@ -209,8 +209,9 @@ def test_coefficient_rate_parameters_biased_by_the_regressors_noise_are_rejected
     its quasi-steady value, far inside its smoothing noise, so the regression of mu' on the
     smoothed mu, r*mu, T_p attenuates alpha, beta, gamma (errors in variables; exact
     derivatives change nothing, exact regressors remove it: benchmarks/bench_stop_calibration.py).
-    Without the check the fits are ok and alpha 9-24 standard errors low after the first-order
-    correction: the estimate has the error's sign and exceeds one standard error, but is a lower
+    Without the check the fits are ok and alpha 4.8-13 standard errors low after the first-order
+    correction (the corrections' own noise in the standard errors): the estimate has the error's
+    sign and exceeds one standard error, but is a lower
     bound (the corrected estimates are still low), and with the check on those parameters are
     rejected with the reason, never reported."""
     from modelgen.identify import equation_error
@@ -220,7 +221,7 @@ def test_coefficient_rate_parameters_biased_by_the_regressors_noise_are_rejected
     mu_rate = ("alpha", "beta", "gamma")
     for i, f in enumerate(fits):
         z = {k: _z(f, truth, i, k) for k in mu_rate}
-        assert min(z.values()) < -4.0 and z["alpha"] < -5.0, z
+        assert max(z.values()) < -2.5 and z["alpha"] < -4.5, z
         assert all(f.diagnostics[f"eiv_bias_{k}"] < -1.0 for k in mu_rate), f.diagnostics
         # a lower bound: the estimate corrected by it is still low
         assert all(z[k] < 0.0 for k in mu_rate), z
