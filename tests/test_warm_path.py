@@ -57,3 +57,21 @@ def test_known_structure_is_cached_and_a_bad_entry_is_derived_again():
     assert L.known_structure(law) == derived and L._read_library(path) == derived
     other = law_of(load_model("hoffmann_coulomb"))
     assert not other.states or L._library_cache_path(other) != path
+
+
+def test_the_binomial_floor_is_clopper_pearson_without_importing_scipy_stats():
+    code = ("import sys; from modelgen.uq.sampling import binomial_interval; "
+            "print(binomial_interval(0.25, 40.0, 0.95), 'scipy.stats' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip().endswith("False")
+    from modelgen.uq.sampling import binomial_interval
+
+    beta = scipy.stats.beta
+
+    def same(got, want):
+        assert got == pytest.approx(want, rel=1e-13, abs=0.0)
+
+    same(binomial_interval(0.25, 40.0, 0.95), (beta.ppf(0.025, 10, 31), beta.ppf(0.975, 11, 30)))
+    same(binomial_interval(1.0, 6.0, 0.95), (beta.ppf(0.025, 6, 1), 1.0))
+    same(binomial_interval(0.0, 6.0, 0.95), (0.0, beta.ppf(0.975, 1, 6)))
+    same(binomial_interval(0.3, 17.5, 0.9), (beta.ppf(0.05, 5.25, 13.25), beta.ppf(0.95, 6.25, 12.25)))  # non-integer

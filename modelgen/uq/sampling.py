@@ -54,14 +54,14 @@ def binomial_interval(p_hat: float, n_eff: float, level: float) -> tuple[float, 
     """Clopper–Pearson interval of a proportion ``p_hat`` observed on ``n_eff`` effective
     independent applications (not necessarily an integer: the beta quantiles with
     ``k = p_hat n_eff`` successes); (nan, nan) without applications."""
-    from scipy.stats import beta
+    from scipy.special import betaincinv   # the beta quantile; scipy.stats costs 0.7 s to import
 
     if not (np.isfinite(p_hat) and np.isfinite(n_eff) and n_eff > 0):
         return float("nan"), float("nan")
     a = (1.0 - level) / 2.0
     k = p_hat * n_eff
-    lo = 0.0 if k <= 0 else float(beta.ppf(a, k, n_eff - k + 1.0))
-    hi = 1.0 if k >= n_eff else float(beta.ppf(1.0 - a, k + 1.0, n_eff - k))
+    lo = 0.0 if k <= 0 else float(betaincinv(k, n_eff - k + 1.0, a))
+    hi = 1.0 if k >= n_eff else float(betaincinv(k + 1.0, n_eff - k, 1.0 - a))
     return lo, hi
 
 
