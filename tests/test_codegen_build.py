@@ -72,12 +72,17 @@ def test_no_compiler_auto_warns_once_and_uses_numpy(fresh_cache, monkeypatch):
         model.evaluator("c")
 
 
-def test_failed_build_raises_with_compiler_message(fresh_cache, monkeypatch):
-    fake = fresh_cache / "fakecc"
-    fake.write_text("#!/bin/sh\nif [ \"$1\" = --version ]; then echo fakecc 1.0; exit 0; fi\n"
-                    "echo 'fakecc: error: this compiler refuses everything' >&2\nexit 1\n")
+def refusing_compiler(folder, monkeypatch, version: str, message: str) -> None:
+    """``CC`` set to a compiler ``fakecc VERSION`` that fails every build with ``message``."""
+    fake = folder / "fakecc"
+    fake.write_text(f"#!/bin/sh\nif [ \"$1\" = --version ]; then echo fakecc {version}; exit 0; fi\n"
+                    f"echo 'fakecc: error: {message}' >&2\nexit 1\n")
     fake.chmod(0o755)
     monkeypatch.setenv("CC", str(fake))
+
+
+def test_failed_build_raises_with_compiler_message(fresh_cache, monkeypatch):
+    refusing_compiler(fresh_cache, monkeypatch, "1.0", "this compiler refuses everything")
     model = modelgen.load_model("hoffmann_coulomb")
     with pytest.raises(BuildError, match="refuses everything"):
         model.evaluator("c")
@@ -149,11 +154,7 @@ def test_a_prefetched_build_is_waited_for_and_not_compiled_again(tmp_path, monke
 
 
 def test_a_failed_prefetch_raises_in_the_build_that_waits(fresh_cache, monkeypatch):
-    fake = fresh_cache / "fakecc"
-    fake.write_text("#!/bin/sh\nif [ \"$1\" = --version ]; then echo fakecc 2.0; exit 0; fi\n"
-                    "echo 'fakecc: error: refused in the background' >&2\nexit 1\n")
-    fake.chmod(0o755)
-    monkeypatch.setenv("CC", str(fake))
+    refusing_compiler(fresh_cache, monkeypatch, "2.0", "refused in the background")
     monkeypatch.setenv("MODELGEN_CACHE_DIR", str(fresh_cache / "cache"))
     src = fresh_cache / "q.c"
     src.write_text("double f(double x) { return x; }\n")

@@ -116,14 +116,17 @@ def test_generator_heals_theta_in_pauses():
     assert abs(theta[1][0] - steady) > 0.01 * steady
 
 
-def test_ratestate_output_error_is_calibrated_at_the_law_defaults():
+@pytest.mark.parametrize("strategy", ["output-error", "output-error-trend1"])
+def test_ratestate_output_error_is_calibrated_at_the_law_defaults(strategy):
     """Rate-and-state at its file's defaults (D_c = 0.5 m) on velocity steps, theta carried
     over and healed, theta_0 free (the default): small errors and z within the tolerance
-    the sample size allows."""
+    the sample size allows. With the level trend (``output-error-trend1``) and no model
+    error the trend is a nuisance the data do not need: the estimate stays at the law and
+    its standard error, marginal over the trend, is calibrated as well."""
     params = {"mu_0": (0.4, 0.03), "a": (0.012, 0.10), "b": (0.018, 0.10), "D_c": (0.5, 0.10), "v_0": (1.0, 0.0)}
     g = Generator("law", str(models_dir() / "ratestate.toml"), "velocity_steps", params,
                   {"mu_drift": 0.0, "temperature_drift": 0.0}, False, applications=3)
-    cell = calibrate(load_model("hoffmann_ratestate").law, "output-error", g, range(2), twin=False)
+    cell = calibrate(load_model("hoffmann_ratestate").law, strategy, g, range(2), twin=False)
     assert cell.n == 6
     assert np.all(cell.median_error() < 0.10)
     z = cell.z("truth")
@@ -388,22 +391,6 @@ def test_a_level_trend_within_the_application_is_not_put_into_the_law():
         bias[strategy] = (np.array([ref.params_[n] for n in names]) - truth) / _se(est, names)
     assert abs(bias["output-error"][2]) > 1.0, bias         # b: the ramp taken for the law
     assert np.all(np.abs(bias["output-error-trend1"]) < 0.1), bias
-
-
-def test_output_error_with_a_level_trend_is_calibrated_without_one():
-    """Without model error the trend is a nuisance the data do not need: the estimate
-    stays at the law and its standard error, marginal over the trend, is calibrated within
-    the tolerance of 6 applications."""
-    params = {"mu_0": (0.4, 0.03), "a": (0.012, 0.10), "b": (0.018, 0.10), "D_c": (0.5, 0.10), "v_0": (1.0, 0.0)}
-    g = Generator("law", str(models_dir() / "ratestate.toml"), "velocity_steps", params,
-                  {"mu_drift": 0.0, "temperature_drift": 0.0}, False, applications=3)
-    cell = calibrate(load_model("hoffmann_ratestate").law, "output-error-trend1", g, range(2), twin=False)
-    assert cell.n == 6
-    assert np.all(cell.median_error() < 0.10)
-    z = cell.z("truth")
-    assert np.all(cell.coverage("truth") >= 0.95 - coverage_tolerance(cell.n))
-    pooled = robust_sd(z.ravel())
-    assert abs(pooled - 1.0) < robust_sd_tolerance(z.size), pooled
 
 
 def test_trend_degrees_are_per_output_and_checked():
