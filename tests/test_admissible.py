@@ -348,3 +348,13 @@ def test_a_symbolic_models_band_point_of_the_wrong_sign_is_not_evaluated_as_a_br
     assert np.isfinite(values[0]) and np.isnan(values[1])
     reasons = step.reasons({"mu": np.array([0.4, -0.3])})
     assert reasons[0] == "" and "admissible region (mu = -0.3 < 0)" in reasons[1]
+
+
+def test_the_ostermeyer_base_temperature_is_admissible_only_where_its_steady_coefficient_is_not_negative():
+    """gamma*T0/beta is the steady coefficient at r -> 0: the region says T0 >= 0, as the
+    declared sign does (it said T0 >= -273.15, which the sign contradicted)."""
+    law = modelgen.load_model("hoffmann_ostermeyer").law
+    assert admissible.outside(law, {"T0": np.array([20.0, -5.0])})[0] == ""
+    assert "T0" in admissible.outside(law, {"T0": np.array([20.0, -5.0])})[1]
+    valid, reason = modelgen.load_model("hoffmann_ostermeyer").evaluator().validity({"T0": [20.0, -5.0]})
+    assert valid.tolist() == [True, False] and "T0 < 0" in reason[1]
