@@ -102,6 +102,14 @@ class Model:
 
         return ReferenceEvaluator(self)
 
+    def start_build(self, backend: str = "auto") -> None:
+        """Start compiling, in a background thread, the C library that :meth:`evaluator`
+        with ``backend`` will load (:func:`modelgen.codegen.evaluators.prefetch_library`);
+        :meth:`evaluator` then waits for it. Nothing is raised here."""
+        from .codegen.evaluators import prefetch_library
+
+        prefetch_library(self, backend)
+
 
 def shipped_models() -> list[str]:
     """Names of the composed models shipped in ``modelgen/models``."""

@@ -154,19 +154,15 @@ class Workspace:
 
     def start_builds(self, backend: str | None = None) -> None:
         """Start compiling, in background threads, what the evaluators of the models read so
-        far will load (each symbolic model's C library for ``backend``, default the
-        workspace's: :func:`modelgen.codegen.evaluators.prefetch_library`) and the kernels of
-        the identification (:func:`modelgen.codegen.build.prefetch_kernels`), so the
-        compilers run while the caller goes on; :meth:`evaluator` then waits for them
+        far will load (each model's ``start_build`` for ``backend``, default the workspace's)
+        and the kernels of the identification (:func:`modelgen.codegen.build.prefetch_kernels`),
+        so the compilers run while the caller goes on; :meth:`evaluator` then waits for them
         instead of compiling. A no-op for what the cache holds; nothing is raised here."""
         from .codegen.build import prefetch_kernels
-        from .codegen.evaluators import prefetch_library
-        from .model import Model
 
         prefetch_kernels()
         for model in {id(e.model): e.model for e in self._entries.values()}.values():
-            if isinstance(model, Model):          # a matrix model builds its evaluators per set
-                prefetch_library(model, backend or self.backend)
+            model.start_build(backend or self.backend)
 
     def _entry(self, name_or_model) -> _Entry:
         if isinstance(name_or_model, str | os.PathLike):

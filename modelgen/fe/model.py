@@ -73,6 +73,9 @@ class FEModel:
 
         return SparseEvaluator(self, options)
 
+    def start_build(self, backend: str = "auto") -> None:
+        """Nothing to compile ahead: a matrix model builds its evaluators per parameter set."""
+
     def reduced(self, snapshots, region=None, **kwargs):
         """A POD-reduced evaluator built from eigenvectors at the snapshot points
         (:func:`modelgen.fe.reduce.reduce`)."""
