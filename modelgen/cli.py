@@ -46,6 +46,37 @@ class _LazyGroup(click.Group):
         module = importlib.import_module(f"modelgen.commands.{module_name}")
         return module.command
 
+    def resolve_command(self, ctx, args):
+        name, command, rest = super().resolve_command(ctx, args)
+        if command is not None:
+            _refuse_repeated_options(ctx, command, rest)
+        return name, command, rest
+
+
+def _refuse_repeated_options(ctx, command, args: list[str]) -> None:
+    """A single-valued option given twice is a usage error: click would keep the last value
+    silently (``--models a --models b`` ran ``b`` alone). Options that take several values
+    (``multiple``, counts) may repeat. A group's subcommand is checked with its own options."""
+    single = {}
+    for param in command.params:
+        if isinstance(param, click.Option) and not (param.multiple or param.count or param.is_flag):
+            single.update({opt: param for opt in param.opts + param.secondary_opts})
+    seen = {}
+    for i, token in enumerate(args):
+        if token == "--":
+            return
+        param = single.get(token.split("=", 1)[0] if token.startswith("--") else token)
+        if param is not None:
+            seen[param.name] = seen.get(param.name, 0) + 1
+            if seen[param.name] == 2:
+                raise click.UsageError(f"option {param.opts[-1]} is given more than once; give it once (a later "
+                                       "value would silently replace the earlier one)", ctx)
+        elif isinstance(command, click.Group) and not token.startswith("-"):
+            sub = command.get_command(ctx, token)
+            if sub is not None:
+                _refuse_repeated_options(ctx, sub, args[i + 1:])
+            return
+
 
 @click.group(cls=_LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="modelgen")
