@@ -381,6 +381,8 @@ def test_the_jacobian_factor_of_a_far_stepped_unsigned_parameter_is_quiet():
     ("s;Nr.;-;°C;N;m/s", True),              # "Nr." labels the id column
     ("sec;-;1;degC;N;m/s", True),            # "1": the dimensionless unit of rig software
     ("s;#;1;°C;newton;meter/second", True),  # other spellings of the reader's units
+    ("s;-;-;°C;N;m s-1", True), ("s;-;-;°C;N;m·s-1", True),   # SI exponent notation
+    ("s;-;-;°C;N;km h-1", False),
     ("s;-;-;°C;kN;m/s", False), ("s;-;-;K;N;m/s", False), ("ms;-;-;°C;N;m/s", False),
 ])
 def test_units_rows_as_rig_software_writes_them(tmp_path, capsys, stops, units, accepted):
@@ -568,3 +570,14 @@ def test_a_profile_export_with_iso_timestamps_is_read_as_seconds(tmp_path, capsy
     assert main(["data", "info", "--profile", str(profile), str(export)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "ISO 8601" in err[0] and "'ms'" in err[0], err
+
+
+@pytest.mark.parametrize("text, same", [("m s-1", "m/s"), ("km h-1", "km/h"), ("N m-2", "N/m**2"), ("mm2", "mm**2"),
+                                        ("s-1", "1/s"), ("N·m", "N*m"), ("m.s-1", "m/s")])
+def test_si_exponent_spellings_of_units_are_read(text, same):
+    """``m s-1`` (exponents after the symbol, as SI exports write them) was refused
+    ("unknown unit"); it is pint's ``m s^-1``, and a conversion from it is the same."""
+    from modelgen.data import units
+
+    assert units.parse(text, "x") == units.parse(same, "x")
+    assert units.conversion("km h-1", "velocity", "x")[:2] == units.conversion("km/h", "velocity", "x")[:2]

@@ -49,11 +49,15 @@ def registry():
 
 
 def _normalise(text: str) -> str:
-    """Unit text as pint reads it: brackets dropped, ``°C``/``deg C`` -> ``degC``, ``µ`` -> ``u``."""
+    """Unit text as pint reads it: brackets dropped, ``°C``/``deg C`` -> ``degC``, ``µ`` -> ``u``,
+    a middle dot as a product and SI exponents written after the symbol (``m s-1``, ``mm2``)."""
     unit = re.sub(r"^[\[(]\s*|\s*[\])]$", "", str(text).strip())
     unit = unit.replace("µ", "u").replace("μ", "u")
     unit = re.sub(r"^(?:°|deg\s*|grad\s*)([CFK])$", r"deg\1", unit, flags=re.IGNORECASE)
     unit = re.sub(r"^degk$", "K", unit, flags=re.IGNORECASE)
+    unit = unit.replace("·", "*").replace("⋅", "*")
+    # SI exponent notation as exports write it: "m s-1", "N m-2", "mm2" -> "m s^-1", ...
+    unit = re.sub(r"(?<=[A-Za-z])(-?\d+)(?![\w.])", r"^\1", unit)
     return unit
 
 
