@@ -381,9 +381,10 @@ class _TermChecks:
         unique, inverse = np.unique(rows[finite], axis=0, return_inverse=True)
         with np.errstate(all="ignore"):
             diagonals = unique @ self.mass_diagonals
-        negative = diagonals.min(axis=1, initial=0.0) < 0
-        for j, u in zip(np.flatnonzero(finite), np.asarray(inverse).reshape(-1)):
-            if out[j] or not negative[u]:
+        sets, which = np.flatnonzero(finite), np.asarray(inverse).reshape(-1)
+        negative = diagonals.min(axis=1, initial=0.0)[which] < 0
+        for j, u in zip(sets[negative], which[negative]):
+            if out[j]:
                 continue
             dof = int(np.argmin(diagonals[u]))
             out[j] = (f"assembly.M: the mass matrix has a negative diagonal entry ({diagonals[u, dof]:.6g} at DOF "
