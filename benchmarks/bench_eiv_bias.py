@@ -24,7 +24,6 @@ load average at the start and the end.
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import sys
 import time
@@ -35,6 +34,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from modelgen.identify import equation_error, noise  # noqa: E402
+from timing import load_average  # noqa: E402
 from modelgen.identify.fit import fit_application, prepare  # noqa: E402
 
 
@@ -138,11 +138,11 @@ def main(argv=None) -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--procedures", default="stops,default")
     args = ap.parse_args(argv)
-    print(f"load average at the start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"load average at the start: {load_average()}")
     for which in args.procedures.split(","):
         law, apps = _stop_apps(args.seeds) if which == "stops" else _default_apps(args.applications)
         print("\n".join(compare(which, law, apps, args.draws, args.repeat)), flush=True)
-    print(f"load average at the end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"load average at the end: {load_average()}")
 
 
 if __name__ == "__main__":

@@ -46,7 +46,7 @@ import statistics
 import tempfile
 
 import numpy as np
-from timing import timed
+from timing import load_average, timed
 
 import modelgen
 from modelgen.fe import m0
@@ -68,10 +68,6 @@ class Solved:
 
     def eigenvalues(self, params, region):
         return self.known
-
-
-def load() -> str:
-    return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 def verdict(ok: bool) -> str:
@@ -381,7 +377,7 @@ def study_against_reference(path, repeat: int) -> dict:
         for name in ("now", "reference") if k % 2 == 0 else ("reference", "now"):
             t, results[name] = run(name == "reference")
             times[name].append(t)
-            print(f"  study ({name}): {t:.1f} s (load {load()})", flush=True)
+            print(f"  study ({name}): {t:.1f} s (load {load_average()})", flush=True)
     (name,) = results["now"].models
     now, ref = (results[key].summary["results"][name] for key in ("now", "reference"))
     a, b = results["now"].models[name].values, results["reference"].models[name].values
@@ -437,7 +433,7 @@ def main():
     folder = m0.locate()
     if folder is None:
         raise SystemExit("M0 matrices not found: set MODELGEN_M0_DIR (see modelgen/fe/m0.py)")
-    start_load = load()
+    start_load = load_average()
     print(f"load average at start: {start_load}  ({os.cpu_count()} CPUs; timings are medians of {args.repeat})")
     work = tempfile.mkdtemp(prefix="bench_fe_")
     path = m0.write_model(folder, work)
@@ -445,10 +441,10 @@ def main():
         if args.dynamic_law:
             f = dynamic_law_sets(args.repeat)
             print(f"  [{verdict(f['now'] <= 0.002)}] dynamic-law reduced set: {1e3 * f['now']:.3f} ms (<= 2 ms; LAPACK "
-                  f"for every set {1e3 * f['reference']:.3f} ms in this run, load {load()})")
+                  f"for every set {1e3 * f['reference']:.3f} ms in this run, load {load_average()})")
         r = study_against_reference(path, args.repeat)
         same = r["same"] and r["worst"] <= r["tolerance"]
-        print(f"\nACCEPTANCE (load average at start {start_load}, at end {load()})\n"
+        print(f"\nACCEPTANCE (load average at start {start_load}, at end {load_average()})\n"
               f"  [{verdict(r['time'] <= 30.0)}] FE study, default procedure: {r['time']:.1f} s (<= 30 s; previous "
               f"implementation {r['reference']:.1f} s in this run)\n"
               f"  [{verdict(same)}] same numbers as the previous implementation (max Re to {r['worst']:.1e} 1/s)")
@@ -466,7 +462,7 @@ def main():
     f = dynamic_law_sets(args.repeat) if args.dynamic_law else None
     g = strip_band() if args.strip else None
     h = dask_shifts() if args.dask else None
-    end_load = load()
+    end_load = load_average()
 
     speedup = a["time"] / b["per_point"]
     scratch = b["time"] + c["build"] + c["map"]

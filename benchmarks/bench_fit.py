@@ -38,15 +38,14 @@ import time
 from collections import Counter
 from pathlib import Path
 
+from timing import load_average
+
 TARGET_S = 5.0
 TARGET_BYTES = 1 << 30
 
 
 def _load() -> str:
-    try:
-        return "load average " + " ".join(f"{x:.2f}" for x in os.getloadavg())
-    except OSError:
-        return "load average unknown"
+    return "load average " + load_average()
 
 
 def fit_once(python: str, data: Path, out: Path, args) -> dict:

@@ -13,7 +13,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import time
 import tracemalloc
@@ -23,6 +22,7 @@ from scipy import signal
 from threadpoolctl import threadpool_limits
 
 from modelgen.uq import longrun
+from timing import load_average
 
 
 def _record(n: int, columns: int, seed: int = 0):
@@ -47,7 +47,7 @@ def main():
     ap.add_argument("--n", type=int, default=461)
     ap.add_argument("--columns", type=int, default=20)
     args = ap.parse_args()
-    print("load average at start: " + " ".join(f"{v:.2f}" for v in os.getloadavg()))
+    print("load average at start: " + load_average())
     u, X = _record(args.n, args.columns)
     grid = longrun.model_grid(args.n)
     fns = {"reference": longrun.reml_loglik_reference, "filter": longrun.reml_loglik}
