@@ -134,20 +134,19 @@ class CLibrary:
         from . import build
 
         prefix = render.c_prefix(name)
-        csrc = paths.csrc_dir()
         # only the kernel's folder is an include path: a model named like a system header
         # (math.h) cannot shadow it; the generated header is found beside its source
         interface = get_backend("c").interface     # the description the header is rendered from
         symbols = {f"{prefix}_{f.name}": f.argtypes() for f in interface}
-        self.path, self.lib, functions = build.load_checked(*_build_arguments(folder, name), symbols,
-                                                            shared=[csrc / "mg_eig.c"])
+        library, sources, include, shared = _build_arguments(folder, name)
+        self.path, self.lib, functions = build.load_checked(library, sources, include, symbols, shared=shared)
         self.fn = {f.name: functions[f"{prefix}_{f.name}"] for f in interface}
 
 
 def _build_arguments(folder: Path, name: str) -> tuple:
-    """``(library name, sources, include folders)`` of a model's C library: its generated
-    source; the eigen kernel (``csrc/mg_eig.c``) is linked in as a shared object."""
-    return render.c_identifier(name), [folder / f"{name}.c"], [paths.csrc_dir()]
+    """``(library name, sources, include folders, shared sources)`` of a model's C library:
+    its generated source; the eigen kernel (``csrc/mg_eig.c``) is linked in as a shared object."""
+    return render.c_identifier(name), [folder / f"{name}.c"], [paths.csrc_dir()], [paths.csrc_dir() / "mg_eig.c"]
 
 
 def prefetch_library(model, backend: str = "auto") -> None:
@@ -162,7 +161,8 @@ def prefetch_library(model, backend: str = "auto") -> None:
         folder = generated_location(model)
     except Exception:  # noqa: BLE001 - make_evaluator reports it
         return
-    build.prefetch(*_build_arguments(folder, model.name), shared=[paths.csrc_dir() / "mg_eig.c"])
+    library, sources, include, shared = _build_arguments(folder, model.name)
+    build.prefetch(library, sources, include, shared=shared)
 
 
 def _ptr(array: np.ndarray) -> int:

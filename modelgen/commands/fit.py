@@ -135,13 +135,12 @@ def _fit(source, column_map, reading, model_obj, jobs, options, discover, discov
     procedure = (source if not isinstance(source, str | type(None)) else
                  open_procedure(source if source else default_procedure(), columns=column_map, options=reading))
     procedure.require_usable()
-    from ..runtime.executor import AUTO_MIN_APPLICATIONS, Executor, ProcessExecutor, auto_executor
+    from ..runtime.executor import AUTO_MIN_APPLICATIONS, auto_executor, make_executor, usable_cpus
 
     if jobs is None:
         chosen = auto_executor(len(procedure) >= AUTO_MIN_APPLICATIONS)
     else:
-        workers = opt.usable_cpus() if jobs == 0 else jobs
-        chosen = Executor() if workers == 1 else ProcessExecutor(workers)
+        chosen = make_executor(workers=usable_cpus() if jobs == 0 else jobs)
     workers = chosen.workers
     from ..runtime.progress import Stages
 

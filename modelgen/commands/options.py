@@ -62,19 +62,13 @@ _SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
 _ADDRESS = re.compile(r"(?:(?P<scheme>[a-z]+)://)?(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9._-]+)(?::(?P<port>\d{1,5}))?\Z")
 
 
-def usable_cpus() -> int:
-    """CPUs this process may run on (its affinity mask where the platform has one)."""
-    try:
-        return len(os.sched_getaffinity(0)) or 1
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
-
-
 def max_workers() -> int:
     """Upper bound of ``--workers`` / ``--jobs``: the usable CPUs, at least 2.
 
     The work is CPU-bound, so more processes than CPUs only add memory and start-up time.
     """
+    from ..runtime.executor import usable_cpus
+
     return max(2, usable_cpus())
 
 

@@ -61,7 +61,6 @@ MAX_CONDITION = 1e8
 MARGIN = 0.25
 #: similarity steps for the small block's eigenvalues before LAPACK takes it
 SMALL_STEPS = 6
-DEBUG = None
 
 
 def order(coef: np.ndarray) -> np.ndarray:

@@ -18,11 +18,11 @@ from __future__ import annotations
 import concurrent.futures
 import concurrent.futures.process
 import multiprocessing
-import os
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from ..runtime.executor import usable_cpus
 from ..runtime.orphans import exit_with_parent
 from . import figcache
 
@@ -74,13 +74,6 @@ def _warm_worker() -> None:
 
 def _nothing() -> bool:
     return True
-
-
-def usable_cpus() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
 
 
 class _Pending:

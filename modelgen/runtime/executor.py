@@ -224,6 +224,16 @@ def _cpu_sample():
 _STARTED = _cpu_sample()
 
 
+def usable_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the platform has one)."""
+    import os
+
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 def others_busy(since=None) -> float | None:
     """How many CPUs the other programs kept busy since ``since`` (a :func:`_cpu_sample`;
     default: this module's import, the command's start): the machine's busy CPU time less this
@@ -250,10 +260,7 @@ def auto_workers(large: bool, cpus: int | None = None, load: float | None = None
     if not large:
         return 1
     if cpus is None:
-        try:
-            cpus = len(os.sched_getaffinity(0)) or 1
-        except (AttributeError, OSError):
-            cpus = os.cpu_count() or 1
+        cpus = usable_cpus()
     if cpus < 2:
         return 1
     if busy is None and load is None:
