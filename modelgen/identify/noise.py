@@ -244,15 +244,27 @@ def _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothe
             if name == state:
                 score += slope.T @ cov
         score -= attenuation @ coefs[j]
-        T = theta[rows]
-        norms = np.linalg.norm(T, axis=0)
-        norms = np.where(norms > 0, norms, 1.0)
-        gram = (T / norms).T @ (T / norms)
-        tol = max(rcond**2, 1e-15)
-        biases.append(_pseudo_solve(gram, score / norms, tol) / norms)
+        solve = normal_pseudo_solver(theta[rows], rcond)
+        biases.append(solve(score))
         if jacobian:
-            jacobians.append(np.eye(k) + _pseudo_solve(gram, attenuation / norms[:, None], tol) / norms[:, None])
+            jacobians.append(np.eye(k) + solve(attenuation))
     return (biases, jacobians) if jacobian else biases
+
+
+def normal_pseudo_solver(T: np.ndarray, rcond: float):
+    """``b -> pinv(TᵀT) b`` for the regressors ``T`` (n, k), on the Gram matrix of their
+    columns scaled to unit norm (cut at ``max(rcond², 1e-15)``) and scaled back; ``b`` (k,)
+    or (k, m)."""
+    norms = np.linalg.norm(T, axis=0)
+    norms = np.where(norms > 0, norms, 1.0)
+    gram = (T / norms).T @ (T / norms)
+    tol = max(rcond**2, 1e-15)
+
+    def solve(b: np.ndarray) -> np.ndarray:
+        scale = norms if b.ndim == 1 else norms[:, None]
+        return _pseudo_solve(gram, b / scale, tol) / scale
+
+    return solve
 
 
 def _pseudo_solve(gram: np.ndarray, b: np.ndarray, rcond: float) -> np.ndarray:

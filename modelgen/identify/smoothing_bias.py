@@ -46,7 +46,7 @@ import numpy as np
 
 from . import tvr as _tvr
 from .base import _weights
-from .noise import _pseudo_solve
+from .noise import normal_pseudo_solver
 
 __all__ = ["frozen_system", "signal_bias", "corrected_data", "correction_jacobian"]
 
@@ -311,16 +311,14 @@ def correction_jacobian(est, signals, values: dict, at: list, fitted_values: dic
             d_target = d_target + (slopes_along[s, j] @ at[j])[:, None] * d_x[s]
         d_target[:, lo:hi] += lib.evaluate(along, j)
         # the regressors: Θ(v − bias): δΘ = −Σ_s ∂Θ/∂s ⊙ δbias_s
-        theta = lib.evaluate(fitted_values, j)[sel]
-        resid = (fitted_derivs[state] - lib.evaluate(fitted_values, j) @ coefs[j])[sel]
+        library_values = lib.evaluate(fitted_values, j)
+        theta = library_values[sel]
+        resid = (fitted_derivs[state] - library_values @ coefs[j])[sel]
         rhs = theta.T @ d_target[sel]
         for s in law.states:
             slope = slopes[s, j][sel]
             db = d_value[s][sel]
             rhs -= slope.T @ (resid[:, None] * db)                     # δΘᵀ e
             rhs += theta.T @ ((slope @ coefs[j])[:, None] * db)        # − Θᵀ δΘ ξ
-        norms = np.linalg.norm(theta, axis=0)
-        norms = np.where(norms > 0, norms, 1.0)
-        gram = (theta / norms).T @ (theta / norms)
-        J[lo:hi] = _pseudo_solve(gram, rhs / norms[:, None], max(opts.rcond**2, 1e-15)) / norms[:, None]
+        J[lo:hi] = normal_pseudo_solver(theta, opts.rcond)(rhs)
     return J
