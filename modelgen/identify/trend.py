@@ -65,12 +65,18 @@ class TrendOutputError(OutputError):
         return np.concatenate([super()._extra0(), np.zeros(sum(self._degrees()))])
 
     def _trend_columns(self, m: int) -> np.ndarray:
+        """The trend's weighted columns (m, sum of degrees): fixed for a fit's grid and weights,
+        so built once per (m, W_) and reused by every residual evaluation."""
+        cached = getattr(self, "_trend_cache", None)
+        if cached is not None and cached[0] == m and cached[1] is self.W_:
+            return cached[2]
         n_out = len(self.law.outputs)
         T = np.zeros((m, sum(self._degrees())))
         j = 0
         for o, d in enumerate(self._degrees()):
             T[o::n_out, j:j + d] = self.basis_[:, :d] * self.W_[o][:, None]   # rows of output o
             j += d
+        self._trend_cache = (m, self.W_, T)
         return T
 
     def _residual(self, theta, shift=None):
