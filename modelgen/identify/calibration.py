@@ -414,7 +414,7 @@ def slow_misfit_covariance(est, basis: int) -> np.ndarray | None:
     has not absorbed (``u = Bᵀr``, ``E uᵀu = σ² tr G + s² tr G²``, ``G = Bᵀ(I − P)B``, σ²
     the white level from the residual's first differences). Adds ``s² H⁺ JᵀB BᵀJ H⁺`` to the
     fit's covariance. None where the fit has no residual layout."""
-    from numpy.polynomial import legendre
+    from .trend import trend_basis
 
     sol = getattr(est, "solution_", None)
     present = getattr(est, "present_", None)
@@ -422,8 +422,7 @@ def slow_misfit_covariance(est, basis: int) -> np.ndarray | None:
         return None
     J, r = np.asarray(sol.J, dtype=np.float64), np.asarray(sol.r, dtype=np.float64)
     n_out = len(est.law.outputs)
-    t = np.linspace(-1.0, 1.0, r.size // n_out)
-    P = np.stack([legendre.legval(t, np.eye(basis + 1)[j]) for j in range(1, basis + 1)], axis=1) * present[:, None]
+    P = trend_basis(r.size // n_out, basis) * present[:, None]
     Hp = np.linalg.pinv(J.T @ J)
     extra = np.zeros((J.shape[1], J.shape[1]))
     for o in range(n_out):
