@@ -219,7 +219,7 @@ def _report_coefficient(found, out_dir) -> None:
                    f"{st.law(found.speed)}{scanned}; unexplained {st.unexplained:.1%}, bootstrap "
                    f"{st.frequency:.2f} ({verdict}); alone, {own} of {len(found)} applications give the law's terms "
                    f"-> {out_dir / 'discovery_coefficient.csv'}")
-    elif "per-application selections only" in st.reason:
+    elif not st.pooled:
         click.echo(f"discovery: the coefficient as a law of the speed is not pooled ({st.reason}); alone, {own} of "
                    f"{len(found)} applications give the law's terms -> {out_dir / 'discovery.csv'}")
     else:

@@ -347,7 +347,8 @@ class CoefficientStructure:
     resamples of the applications giving the same verdict and structure; ``candidates``:
     one row per support; ``reason``: why outside the library; ``coefficients``: mean over
     the pool per term; ``per_application``: {application: (terms or None, scanned value)}
-    of the applications' own selections.
+    of the applications' own selections; ``pooled``: False where too few applications (or
+    pooling off) left no pooled verdict.
     """
 
     support: int | None
@@ -363,6 +364,7 @@ class CoefficientStructure:
     coefficients: dict = field(default_factory=dict)
     per_application: dict = field(default_factory=dict)
     best_terms: list | None = None
+    pooled: bool = True
 
     @property
     def found(self) -> bool:

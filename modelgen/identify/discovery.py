@@ -459,7 +459,7 @@ class ProcedureDiscovery:
         if self.coefficient is not None and self.coefficient.found:
             return "coefficient", list(self.coefficient.terms)
         reason = self.coefficient.reason if self.coefficient is not None else self.notes.get(state or "", "")
-        if "per-application selections only" in reason:
+        if self.coefficient is not None and not self.coefficient.pooled:
             return "not pooled", reason
         return "outside", reason or "no structure of the library describes the coefficient"
 
@@ -685,7 +685,7 @@ def _coefficient_pool(scans, settings: DiscoveryOptions) -> list:
 
 def _not_pooled(structure, n_pool: int, settings: DiscoveryOptions) -> None:
     """Too few applications to pool: no pooled verdict, per-application selections only."""
-    structure.support, structure.terms = None, None
+    structure.support, structure.terms, structure.pooled = None, None, False
     structure.reason = ("pooling is off; per-application selections only" if settings.pool == "none" else
                         f"{n_pool} applications with varying speed (need >= {settings.min_pool}) for the "
                         "coefficient library; per-application selections only")
