@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import DataFileError
+from .read import ISO_STAMP, ISO_ZONE
 
 _KEY_VALUE = re.compile(r"^\s*([A-Za-z][^:=\\]{0,60}?)\s*(?::(?![\\\d])|=)\s*(.*?)\s*$")
 
@@ -105,11 +106,6 @@ def _number(text: str, decimal: str) -> float:
     return float(text)
 
 
-#: an ISO 8601 date and time (``2024-05-01 10:00:01.5``, ``…T…Z``, ``…+02:00``): a time column
-#: of such stamps is read as seconds since the file's first stamp
-_ISO_STAMP = re.compile(r"^\s*\"?\d{4}-\d{2}-\d{2}[T ]\d{2}:\d{2}(:\d{2}(\.\d+)?)?(Z|[+-]\d{2}:?\d{2})?\"?\s*$")
-
-
 def _is_data(fields: list[str], width: int, decimal: str, probe: int) -> bool:
     """A data row: at least ``width`` fields, the ``probe`` (time) field a number or an ISO
     8601 time stamp."""
@@ -118,7 +114,7 @@ def _is_data(fields: list[str], width: int, decimal: str, probe: int) -> bool:
     try:
         _number(fields[probe], decimal)
     except ValueError:
-        return bool(_ISO_STAMP.match(fields[probe]))
+        return bool(ISO_STAMP.match(fields[probe]))
     return True
 
 
@@ -131,9 +127,9 @@ def _stamp_values(rows: list[list[str]], index: int, name: str, lines: list[int]
     import pyarrow.compute as pc
 
     texts = [r[index].strip().strip('"') for r in rows]
-    zoned = bool(re.search(r"(Z|[+-]\d{2}:?\d{2})$", texts[0]))
+    zoned = bool(ISO_ZONE.search(texts[0]))
     for k, t in enumerate(texts):
-        if t and not (_ISO_STAMP.match(t) and bool(re.search(r"(Z|[+-]\d{2}:?\d{2})$", t)) == zoned):
+        if t and not (ISO_STAMP.match(t) and bool(ISO_ZONE.search(t)) == zoned):
             raise DataFileError(f"column {name!r} holds ISO 8601 time stamps (as its first row), but line {lines[k]} "
                                 f"holds {t[:40]!r}", source=str(path))
     values = pa.array([t or None for t in texts], type=pa.string())
@@ -262,7 +258,7 @@ def _block(lines, i, header, index, sep, decimal, units_row, path, clock=None):
         i += 1
     clock = {} if clock is None else clock
     time_column = next(iter(index))
-    stamped = bool(rows) and bool(_ISO_STAMP.match(rows[0][index[time_column]]))
+    stamped = bool(rows) and bool(ISO_STAMP.match(rows[0][index[time_column]]))
     values = {c: (_stamp_values(rows, k, c, numbers, path, clock) if stamped and c == time_column
                   else _column_values(rows, k, decimal, c, numbers, path)) for c, k in index.items()}
     return Block(header, values, np.array(numbers, dtype=np.int64), units, {}, header_line), i

@@ -653,9 +653,9 @@ def _csv_text_error(path: Path, layout: tuple, cols: list[str], exc: Exception) 
 
 
 #: an ISO 8601 date and time (``2024-05-01 10:00:01.5``, ``2024-05-01T10:00:01Z``,
-#: ``…+02:00``): a CSV time column written so is read as time stamps
-_ISO_STAMP = re.compile(r"^\s*\"?\d{4}-\d{2}-\d{2}[T ]\d{2}:\d{2}(:\d{2}(\.\d+)?)?(Z|[+-]\d{2}:?\d{2})?\"?\s*$")
-_ZONE = re.compile(r"(Z|[+-]\d{2}:?\d{2})\"?\s*$")
+#: ``…+02:00``): a CSV time column written so is read as time stamps (``ISO_ZONE``: its zone)
+ISO_STAMP = re.compile(r"^\s*\"?\d{4}-\d{2}-\d{2}[T ]\d{2}:\d{2}(:\d{2}(\.\d+)?)?(Z|[+-]\d{2}:?\d{2})?\"?\s*$")
+ISO_ZONE = re.compile(r"(Z|[+-]\d{2}:?\d{2})\"?\s*$")
 
 
 def _stamp_type(lines: list[str], layout: tuple, column: str):
@@ -670,9 +670,9 @@ def _stamp_type(lines: list[str], layout: tuple, column: str):
         return None
     fields = data[0].split(delimiter)
     value = fields[header.index(column)] if header.index(column) < len(fields) else ""
-    if not _ISO_STAMP.match(value):
+    if not ISO_STAMP.match(value):
         return None
-    return pa.timestamp("ns", tz="UTC") if _ZONE.search(value.strip()) else pa.timestamp("ns")
+    return pa.timestamp("ns", tz="UTC") if ISO_ZONE.search(value.strip()) else pa.timestamp("ns")
 
 
 def _without_empty_rows(batch):
