@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import os
 import statistics
 import subprocess
@@ -61,8 +62,7 @@ def fit_once(python: str, data: Path, out: Path, args) -> dict:
     if os.waitstatus_to_exitcode(status) != 0:
         sys.exit(f"{' '.join(cmd)} failed with status {os.waitstatus_to_exitcode(status)}")
     text = (out / "parameters.csv").read_text()
-    with open(out / "parameters.csv") as fh:
-        statuses = Counter(row["status"] for row in csv.DictReader(fh))
+    statuses = Counter(row["status"] for row in csv.DictReader(io.StringIO(text)))
     return {"wall": wall, "cpu": usage.ru_utime + usage.ru_stime, "rss": usage.ru_maxrss * 1024,
             "statuses": dict(statuses), "text": text}
 
