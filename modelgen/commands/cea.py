@@ -21,6 +21,7 @@ import click
 from ..fe.stability import verdict
 
 from ..errors import UserError
+from ..runtime.jsonsafe import json_safe
 from .options import CEA_MAX_SHIFTS, CEA_PER_SHIFT, parse_assignments
 
 FORMATS = ("table", "csv", "json")
@@ -79,7 +80,7 @@ def command(model, assignments, region, per_shift, max_shifts, fmt, workers, sch
     overall = _overall(result, used)
     counts = {kind: int(sum(k == kind for k in kinds)) for kind in ("stable", "marginal", "flutter", "divergence")}
     if fmt == "json":
-        click.echo(json.dumps(_finite({"model": loaded.name, "verdict": overall, "complete": bool(result.complete),
+        click.echo(json.dumps(json_safe({"model": loaded.name, "verdict": overall, "complete": bool(result.complete),
                                        "coverage": result.coverage, "method": result.method,
                                        "factorizations": result.factorizations, "solves": result.solves,
                                        "seconds": result.seconds, "counts": counts,
@@ -99,24 +100,6 @@ def command(model, assignments, region, per_shift, max_shifts, fmt, workers, sch
         click.echo(f"the region is not covered ({100 * result.coverage:.1f} %): eigenvalues may be missing; raise "
                    f"--per-shift (now {per_shift}) or --max-shifts (now {max_shifts}), or narrow the region", err=True)
         raise click.exceptions.Exit(1)
-
-
-def _finite(obj):
-    """JSON of the standard: a value that is not finite (the damping ratio of a root at 0,
-    an infinite accuracy) is null, as in ``summary.json``; numpy numbers as Python's."""
-    import numpy as np
-
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    return obj
 
 
 def _overall(result, region) -> str:

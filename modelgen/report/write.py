@@ -18,35 +18,15 @@ import numpy as np
 from . import figures as F
 from .pool import FigurePool, _Drawing, draw
 from ..runtime.atomic import write_bytes, write_text
+from ..runtime.jsonsafe import json_safe
 from ..data.validate import READER_COLUMNS
 from .html import FigureItem, render
 
 _BASE_COLUMNS = ["model", "application", "status", "strategy", "reason", "mu_mean", "mu_min", "mu_max"]
 _TAIL_COLUMNS = ["max_re_nominal", "max_re_min", "max_re_max", "stable_nominal"]
-def _clean(obj):
-    """JSON-safe copy: NaN/inf -> None, numpy scalars -> Python numbers, tuples -> lists,
-    anything else (paths, ...) -> its text."""
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _clean(obj.tolist())
-    if isinstance(obj, (np.bool_, bool)):
-        return bool(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if obj is None or isinstance(obj, (str, int)):
-        return obj
-    return str(obj)
-
-
 def summary_json(summary: dict) -> str:
     """The summary as indented, key-ordered-as-built JSON text (NaN written as null)."""
-    return json.dumps(_clean(summary), indent=2, allow_nan=False) + "\n"
+    return json.dumps(json_safe(summary), indent=2, allow_nan=False) + "\n"
 
 
 def _fmt(v) -> str:
@@ -386,7 +366,7 @@ def write_outputs(result, out_dir: str | Path, equations=None, pool: FigurePool 
     result.summary["outputs"] = ["summary.json", "applications.csv", "report.html"] + [f.name for f in figs]
     paths["applications.csv"] = write_text(out / "applications.csv", csv_text)
     labels = {n: ms.label for n, ms in result.models.items()}
-    html = render(_clean(result.summary), figs, equations or {}, labels, failures(result))
+    html = render(json_safe(result.summary), figs, equations or {}, labels, failures(result))
     paths["report.html"] = write_text(out / "report.html", html)
     paths["summary.json"] = write_text(out / "summary.json", summary_json(result.summary))
     return paths
