@@ -127,34 +127,39 @@ def solve_banded(ab: np.ndarray, b: np.ndarray) -> np.ndarray:
     return x
 
 
-#: factors of the quadratic smoothers' matrices (:func:`_quadratic_system`): id -> (matrix, factor)
+#: factors of the quadratic smoothers' matrices in use (:func:`_quadratic_system` registers the
+#: one it hands out): id -> (matrix, factor)
 _FACTORS: dict = {}
 
 
 @functools.lru_cache(maxsize=8)
-def _shared_quadratic(n: int, scale: float) -> np.ndarray:
+def _shared_quadratic(n: int, scale: float) -> tuple[np.ndarray, np.ndarray | None]:
     """The quadratic smoother's matrix ``I + scale D2ᵀD2`` (lower band form (3, n),
     read-only), made and factorised once per length and scale: every application of one
     length and step, and each of the fit's solves with it (the smoothing, the bias
     correction, the score covariance), use the same. Its factor is the compiled sweep's, so
-    a solve with it gives the numbers of :func:`solve_banded` on a fresh copy."""
+    a solve with it gives the numbers of :func:`solve_banded` on a fresh copy. ``(matrix,
+    factor or None)``: the factor lives as long as the cached matrix."""
     ab = _system(np.ones(n - 2), n, scale)
     ab.flags.writeable = False
     fns = _band_library()
     if "mg_pentadiag_factor" in fns and "mg_pentadiag_substitute" in fns:
         work = np.empty(3 * n)
         if not fns["mg_pentadiag_factor"](n, ab.ctypes.data, work.ctypes.data):
-            if len(_FACTORS) >= 8:
-                _FACTORS.clear()
-            _FACTORS[id(ab)] = (ab, work)
-    return ab
+            return ab, work
+    return ab, None
 
 
 def _quadratic_system(n: int, scale: float, w: np.ndarray | None) -> np.ndarray:
     """``_system(ones, n, scale, w)`` of a quadratic smoother; without weights the shared,
     factorised matrix (:func:`_shared_quadratic`)."""
     if w is None and n >= 3:
-        return _shared_quadratic(int(n), float(scale))
+        ab, work = _shared_quadratic(int(n), float(scale))
+        if work is not None and _FACTORS.get(id(ab), (None,))[0] is not ab:
+            if len(_FACTORS) >= 8:           # only matrices handed out lately: the cache holds them
+                _FACTORS.clear()
+            _FACTORS[id(ab)] = (ab, work)
+        return ab
     return _system(np.ones(n - 2), n, scale, w)
 
 
