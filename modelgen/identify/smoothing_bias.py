@@ -110,15 +110,10 @@ def corrected_data(est, signals, values: dict, derivs: dict, coefs: list, params
     ``est``: the :class:`~.equation_error.EquationError` (law, options, columns);
     ``params``: the law parameters of ``coefs`` (library order) when already at hand."""
     law = est.law
-    lib, sim = law.library, law.simulator
-    p = _simulation_parameters(lib, sim, coefs, params)
-    if not np.all(np.isfinite(p)):
+    lib = law.library
+    x = _simulate(est, signals, values, coefs, params)
+    if x is None:
         return None
-    inputs = np.array([values[name] for name in law.inputs])
-    x = sim.simulate(p, np.array([values[s][0] for s in law.states]), inputs, signals.dt)
-    if not np.all(np.isfinite(x)):
-        return None
-    est._simulated_memo = (np.concatenate(coefs).tobytes(), x)        # for correction_jacobian
     along = {s: x[i] for i, s in enumerate(law.states)}
     along.update({name: values[name] for name in law.inputs})
     out_values, out_derivs = dict(values), dict(derivs)
@@ -241,19 +236,29 @@ def _simulated_sensitivities(est, signals, values: dict, at: list) -> tuple | No
     return X[0], (X[1:] - X[0]) / h[:, None, None]
 
 
-def _simulated_at(est, signals, values: dict, at: list) -> np.ndarray | None:
-    """The law's simulated states (n_states, n) at the coefficients ``at`` (the simulation
-    :func:`corrected_data` made there, when it was the last); None when not finite."""
+def _simulate(est, signals, values: dict, coefs: list, params=None) -> np.ndarray | None:
+    """The law's simulated states (n_states, n) at the coefficients ``coefs`` along the
+    smoothed inputs from the smoothed states' first values, kept as the estimator's last
+    simulation (``_simulated_memo``); None when its parameters or states are not finite."""
     law = est.law
-    memo = getattr(est, "_simulated_memo", None)
-    if memo is not None and memo[0] == np.concatenate(at).tobytes():
-        return memo[1]
-    p = _simulation_parameters(law.library, law.simulator, at)
+    p = _simulation_parameters(law.library, law.simulator, coefs, params)
     if not np.all(np.isfinite(p)):
         return None
     inputs = np.array([values[name] for name in law.inputs])
     x = law.simulator.simulate(p, np.array([values[s][0] for s in law.states]), inputs, signals.dt)
-    return x if np.all(np.isfinite(x)) else None
+    if not np.all(np.isfinite(x)):
+        return None
+    est._simulated_memo = (np.concatenate(coefs).tobytes(), x)
+    return x
+
+
+def _simulated_at(est, signals, values: dict, at: list) -> np.ndarray | None:
+    """The law's simulated states (n_states, n) at the coefficients ``at`` (the last
+    simulation, :func:`corrected_data`'s, when it was made there); None when not finite."""
+    memo = getattr(est, "_simulated_memo", None)
+    if memo is not None and memo[0] == np.concatenate(at).tobytes():
+        return memo[1]
+    return _simulate(est, signals, values, at)
 
 
 def correction_jacobian(est, signals, values: dict, at: list, fitted_values: dict, fitted_derivs: dict,
