@@ -107,10 +107,16 @@ def right_answer(truth: str) -> tuple[str, list | None]:
     return "coefficient", cl.expected_terms(law, speed_name())
 
 
+def record_path(task) -> Path:
+    """Where the record of ``task`` = (truth, seed, applications, store) is kept."""
+    truth, seed, n_apps, store = task
+    return Path(store) / f"{truth}_{seed}_{n_apps}.pkl"
+
+
 def one(task) -> dict:
     """Generate one procedure, discover it; the record keeps what re-selection needs."""
     truth, seed, n_apps, store = task
-    target = Path(store) / f"{truth}_{seed}_{n_apps}.pkl"
+    target = record_path(task)
     if target.exists():
         with open(target, "rb") as fh:
             return pickle.load(fh)
@@ -247,7 +253,7 @@ def main() -> int:
     test = [(t, s, args.applications, store) for t in truths for s in _seeds(args.seeds)]
     print(f"records in {store}; load average {os.getloadavg()[0]:.1f}", flush=True)
     if args.cached:
-        missing = [t for t in dev + test if not (Path(store) / f"{t[0]}_{t[1]}_{t[2]}.pkl").exists()]
+        missing = [t for t in dev + test if not record_path(t).exists()]
         if missing:
             print(f"left out (no record): {', '.join(f'{t[0]} {t[1]}' for t in missing)}")
         dev = [t for t in dev if t not in missing]

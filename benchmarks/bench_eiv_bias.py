@@ -57,13 +57,13 @@ def _variants(draws: int) -> dict:
 
 def _stop_apps(seeds: int):
     import modelgen
+    from bench_stop_calibration import stop_kwargs
     from lawdata import law_procedure
 
     model = modelgen.load_model("hoffmann_ostermeyer")
     apps = []
     for seed in range(seeds):
-        got, _ = law_procedure("hoffmann_ostermeyer", "stop", seed=seed, n_apps=4, duration=60.0,
-                               speeds=(3.0, 8.0), nominal={"gamma": model.law.defaults["gamma"] / 4.0})
+        got, _ = law_procedure("hoffmann_ostermeyer", "stop", seed=seed, **stop_kwargs(model))
         apps += got
     return prepare(model.law), apps
 

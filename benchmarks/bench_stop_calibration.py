@@ -91,12 +91,18 @@ def _uncorrected(patch: bool):
     return originals
 
 
+def stop_kwargs(model, n_apps: int = 4, duration: float = 60.0) -> dict:
+    """The stop brakings of this benchmark (``law_procedure(..., "stop", seed=..., **these)``):
+    speeds 3-8, the Ostermeyer gamma at a quarter of its default."""
+    return dict(n_apps=n_apps, duration=duration, speeds=(3.0, 8.0),
+                nominal={"gamma": model.law.defaults["gamma"] / 4.0})
+
+
 def _fits(mode: str, seeds: int, duration: float, n_apps: int, uncorrected: bool = False):
     model = modelgen.load_model("hoffmann_ostermeyer")
     law = prepare(model.law)
     options = _options(mode)
-    kwargs = dict(n_apps=n_apps, duration=duration, speeds=(3.0, 8.0),
-                  nominal={"gamma": model.law.defaults["gamma"] / 4.0})
+    kwargs = stop_kwargs(model, n_apps, duration)
     original = equation_error.EquationError._smoothed
     limit, lag1 = equation_error.MAX_EIV_BIAS, equation_error.MAX_SMOOTHING_LAG1
     curved = equation_error.MAX_SMOOTHING_RESIDUAL
