@@ -58,6 +58,7 @@ samples need a positive weight (two fix the linear part the regulariser leaves f
 from __future__ import annotations
 
 import functools
+import inspect
 import math
 from dataclasses import dataclass
 
@@ -402,6 +403,11 @@ def smooth(
     return run.result(return_info)
 
 
+#: :func:`smooth`'s keyword defaults, which :func:`smooth_many` applies to each job
+_SMOOTH_DEFAULTS = {k: v.default for k, v in inspect.signature(smooth).parameters.items()
+                    if v.kind is inspect.Parameter.KEYWORD_ONLY}
+
+
 def smooth_many(jobs) -> list:
     """:func:`smooth` of several independent signals at once, with the same results:
     ``jobs`` is a list of ``(signal, dt, alpha, options)`` (``options``: the keyword
@@ -413,11 +419,11 @@ def smooth_many(jobs) -> list:
     applications of one fit task together)."""
     out, runs = [], []
     for signal, dt, alpha, options in jobs:
-        options = dict(options)
-        return_info = options.pop("return_info", False)
+        options = {**_SMOOTH_DEFAULTS, **options}
+        return_info = options.pop("return_info")
         try:
-            run = _Smoothing(signal, dt, alpha, options.pop("eps_rel", 1e-2), options.pop("tol", 1e-4),
-                             options.pop("max_iter", 200), options.pop("weights", None), **options)
+            run = _Smoothing(signal, dt, alpha, options.pop("eps_rel"), options.pop("tol"),
+                             options.pop("max_iter"), options.pop("weights"), **options)
         except Exception as exc:  # noqa: BLE001  (returned for its job: smooth raises it)
             out.append(exc)
             continue
