@@ -8,6 +8,7 @@ data read the plain way.
 """
 
 import csv
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -334,29 +335,95 @@ def test_the_sampling_interval_of_few_applications_covers_the_truth(p, n):
     assert covered / seeds >= 0.95, covered / seeds
 
 
-def test_a_fit_that_fails_where_the_law_is_undefined_says_where(tmp_path, stops):
-    """Rate-and-state on records with a hold (v = 0, a slide-hold-slide test): every fit
-    failed with "the residual is not finite at the start"; the reason now names the samples
-    where the law (``log(v_r/v_0)``) is not defined, their number, time and input."""
-    from modelgen.cli import main
-
+def _with_holds(stops, tmp_path):
+    """The stop records with the speed 0 in the middle sixth of every application (a hold,
+    the pad loaded): path and the number of held samples per application."""
     with open(stops[0], newline="") as fh:
         rows = list(csv.reader(fh))
     vel, app = rows[0].index("velocity"), rows[0].index("application")
     ids = [r[app] for r in rows[1:]]
+    held = {}
     for i, r in enumerate(rows[1:]):
         first, count = ids.index(r[app]), ids.count(r[app])
         if count // 3 <= i - first < count // 2:
             r[vel] = "0"
+            held[r[app]] = held.get(r[app], 0) + 1
     path = tmp_path / "holds.csv"
     with open(path, "w", newline="") as fh:
         csv.writer(fh).writerows(rows)
+    return path, held
+
+
+def test_a_fit_on_records_where_the_law_is_undefined_leaves_those_samples_out(tmp_path, stops):
+    """Rate-and-state on records with a hold (v = 0, a slide-hold-slide test): every fit
+    failed with "the residual is not finite at the start", then with the reason naming the
+    samples where the law (``log(v_r/v_0)``) is not defined. Its state integrates through a
+    hold (``theta' = 1``), so the fit now leaves the hold out of the residual and says so
+    per application (``n_undefined``, ``undefined_s``, ``undefined`` in parameters.csv):
+    no application fails for it, and the samples left out are exactly the held ones."""
+    from modelgen.cli import main
+
+    path, held = _with_holds(stops, tmp_path)
     main(["fit", "--data", str(path), "--model", "hoffmann_ratestate", "--out", str(tmp_path / "fit")])
     with open(tmp_path / "fit" / "parameters.csv", newline="") as fh:
         fits = list(csv.DictReader(fh))
     assert len(fits) == 4
     for f in fits:
-        assert f["status"] == "failed" and "the law is not defined at" in f["reason"] and "v_r = 0" in f["reason"], f
+        assert f["status"] != "failed", f
+        assert int(f["n_undefined"]) == held[f["application"]], f
+        assert float(f["undefined_s"]) == pytest.approx(held[f["application"]] * 0.01), f
+        assert "v_r = 0" in f["undefined"] and "left out of the residual" in f["undefined"], f
+
+
+SLIP_LAW = """
+[law]
+name = "slip"
+inputs = ["v_r"]
+coefficient = "mu_0 + a*log(v_r/v_0) + b*log(v_0*theta/D_c)"
+
+[parameters]
+mu_0 = { default = 0.4, unit = "-", description = "level", sign = "positive" }
+a = { default = 0.012, unit = "-", description = "direct effect", sign = "positive" }
+b = { default = 0.018, unit = "-", description = "evolution effect" }
+D_c = { default = 0.5, unit = "m", description = "slip distance", sign = "positive" }
+v_0 = { default = 1.0, unit = "m/s", description = "reference speed", sign = "positive" }
+
+[states.theta]
+unit = "s"
+description = "state"
+rate = "-v_r*theta/D_c*log(v_r*theta/D_c)"
+
+[measured]
+v_r = "velocity"
+coefficient = "mu"
+
+[fit]
+fixed = ["v_0"]
+initial_state = { theta = "free" }
+"""
+
+
+def test_a_fit_whose_law_rate_is_undefined_in_a_hold_fails_naming_the_rate(tmp_path, stops):
+    """The slip law's rate ``-v_r theta/D_c ln(v_r theta/D_c)`` is 0 * inf at ``v_r = 0``:
+    its state does not integrate through the hold, so every fit fails, with the reason
+    naming the rate, the number of samples and where."""
+    from modelgen.cli import main
+    from modelgen.models import __file__ as models_init
+
+    path, held = _with_holds(stops, tmp_path)
+    mechanics = Path(models_init).parent / "hoffmann.toml"
+    (tmp_path / "hoffmann.toml").write_text(mechanics.read_text(encoding="utf-8"), encoding="utf-8")
+    (tmp_path / "slip.toml").write_text(SLIP_LAW, encoding="utf-8")
+    model = tmp_path / "hoffmann_slip.toml"
+    model.write_text('[model]\nname = "hoffmann_slip"\nmechanics = "hoffmann.toml"\nfriction = "slip.toml"\n')
+    main(["fit", "--data", str(path), "--model", str(model), "--out", str(tmp_path / "fit")])
+    with open(tmp_path / "fit" / "parameters.csv", newline="") as fh:
+        fits = list(csv.DictReader(fh))
+    assert len(fits) == 4
+    for f in fits:
+        assert f["status"] == "failed" and "the law is not defined at" in f["reason"], f
+        assert "the rate of theta" in f["reason"] and "v_r = 0" in f["reason"], f
+        assert f"at {held[f['application']]} of" in f["reason"], f
 
 
 def test_the_jacobian_factor_of_a_far_stepped_unsigned_parameter_is_quiet():

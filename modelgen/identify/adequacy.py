@@ -14,8 +14,9 @@ For every compared output of a fitted law, over the application's observed sampl
   structured: long stretches of one sign).
 
 ``m_s`` is the smoothed measurement and ``h`` the simulated law as the fit's trace holds
-them (interpolated onto the sample times), ``raw`` the measured column. Nothing here
-knows a particular law.
+them (interpolated onto the sample times), ``raw`` the measured column. Samples next to a
+trace point that is NaN (where the law's output is not defined, a hold the fit left out)
+are not compared. Nothing here knows a particular law.
 """
 
 from __future__ import annotations
@@ -50,9 +51,10 @@ def statistics(trace: dict | None, raw: dict, time: np.ndarray) -> dict:
             continue
         m = np.interp(time[seen], t, np.asarray(trace["measured"][name], dtype=np.float64))
         h = np.interp(time[seen], t, np.asarray(trace["simulated"][name], dtype=np.float64))
-        if not (np.all(np.isfinite(m)) and np.all(np.isfinite(h))):
+        compared = np.isfinite(m) & np.isfinite(h)      # NaN in the trace: the law is not defined there
+        if np.count_nonzero(compared) < max(10, compared.size // 10):
             continue
-        yy = y[seen]
+        m, h, yy = m[compared], h[compared], y[seen][compared]
         ss = float(np.sum((m - m.mean()) ** 2))
         resid, noise = yy - h, yy - m
         sr, sn = float(resid @ resid), float(noise @ noise)

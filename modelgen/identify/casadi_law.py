@@ -167,15 +167,17 @@ class CasadiLaw:
         """``(p, z, xm, U, Y, W, dt) -> (r, J)`` for ``n`` samples.
 
         U (n_u, n) inputs, Y (n_out, n) targets, W (n_out, n) weights per output and sample
-        (zero: a missing sample); ``r = vec(W*(h - Y))`` (n_out*n,) column-major by sample;
-        ``J`` (n_out*n, n_p + n_z) = dr/d(p, z).
+        (zero: a missing sample, or one where the law's output is not defined); ``r =
+        vec(W*(h - Y))`` (n_out*n,) column-major by sample, exactly 0 where ``W`` is 0 even
+        where ``h`` is not finite (an output such as ``log(v_r)`` in a hold, whose states
+        integrate through it), and so is its row of ``J`` (n_out*n, n_p + n_z) = dr/d(p, z).
         """
         key = ("residual", n)
         if key not in self._cache:
             p, z, xm, U, dt, X, H = self._trajectory(n)
             Y = ca.MX.sym("Y", len(self.outputs), n)
             W = ca.MX.sym("W", len(self.outputs), n)
-            r = ca.vec((H - Y) * W)
+            r = ca.vec(ca.if_else(W != 0, (H - Y) * W, 0))   # not 0 * inf: masked rows are 0
             theta = ca.vertcat(p, z)
             self._cache[key] = ca.Function("residual", [p, z, xm, U, Y, W, dt], [r, ca.jacobian(r, theta)])
         return self._cache[key]

@@ -467,12 +467,18 @@ def _weighted(progress, total: int, n_tasks: int):
     return advance
 
 
+#: the diagnostics of the samples a fit left out because the law's output is not defined there
+UNDEFINED_COLUMNS = ("n_undefined", "undefined_s", "undefined")
+
+
 def parameter_rows(fits: list[ApplicationFit]) -> list[dict]:
     """Flat table rows (one per application) for ``parameters.csv``."""
     rows = []
     bands = list(dict.fromkeys(k for f in fits for k in f.bands))
     rmse = list(dict.fromkeys(k for f in fits for k in f.diagnostics
                               if k.startswith(("rmse_sim_", "r2_", "se_shared_", adequacy.PREFIX))))
+    # samples left out where the law's output is not defined (a hold): columns when any fit has them
+    rmse += [k for k in UNDEFINED_COLUMNS if any(k in f.diagnostics for f in fits)]
     for f in fits:
         row = {"application": f.application, "law": f.law, "status": f.status, "strategy": f.strategy,
                "reason": f.reason}

@@ -303,16 +303,19 @@ class AlgebraicLeastSquares(_LeastSquares):
             self.reason_ = "non-finite samples"
             return self
         self.diagnostics_["n_missing"] = int(signals.n - np.count_nonzero(self.observed_))
+        self.casadi_ = compiled(law.law)
+        if not self._mask_undefined(signals):
+            return self
         self.y_ = np.where(self.observed_, y, 0.0)
         seen = self.observed_
         noise = float(np.sqrt(np.mean((y[seen] - mu_s[seen]) ** 2)))
         self.w_ = 1.0 / max(noise, 1e-12 * max(np.abs(y[seen]).max(), 1.0))
         self.W_ = (self.w_ * seen)[None, :]
-        self.casadi_ = compiled(law.law)
         self._function = self.casadi_.residual_function(self.u_.shape[1])
         if not self._solve(dict(law.defaults)):
             return self
         fitted = self._curve(self.transform_.full(self.solution_.theta))
+        fitted = np.where(np.isfinite(fitted), fitted, np.nan)     # where the law is not defined (masked)
         self.fitted_ = fitted
         seen = self.observed_
         resid = self.y_[seen] - fitted[seen]
@@ -351,10 +354,30 @@ class AlgebraicLeastSquares(_LeastSquares):
                                            stats["mu_max"], band, lower, upper)
         return self
 
-    def _curve(self, p: np.ndarray) -> np.ndarray:
-        n = self.u_.shape[1]
-        _, H = self.casadi_.simulate_function(n)(p, [], [], self.u_, 0.0)
+    def _curve(self, p: np.ndarray, u=None) -> np.ndarray:
+        u = self.u_ if u is None else u
+        with np.errstate(all="ignore"):
+            _, H = self.casadi_.simulate_function(u.shape[1])(p, [], [], u, 0.0)
         return np.asarray(H, dtype=np.float64)[0]
+
+    def _mask_undefined(self, signals) -> bool:
+        """Leave out the samples where the coefficient is not finite at the law's defaults, at the
+        smoothed inputs the fit uses or at the measured ones (``log(v_r)`` in a hold): not
+        ``observed_``, recorded (:func:`undefined_diagnostics`). False (failed, with the
+        reason) when fewer than :data:`MIN_DEFINED` samples remain."""
+        law = self.law
+        p = np.array([law.defaults.get(k, np.nan) for k in law.params], dtype=np.float64)
+        raw = _raw_inputs(signals, law, self.u_)
+        bad = ~np.isfinite(self._curve(p)) | ~np.isfinite(self._curve(p, raw))
+        if not bad.any():
+            return True
+        left = undefined_diagnostics(self.diagnostics_, law, signals, bad, raw, self.observed_)
+        self.observed_ = self.observed_ & ~bad
+        if left < MIN_DEFINED:
+            self.reason_ = f"only {left} samples where the law is defined (need >= {MIN_DEFINED})" + _undefined_note(
+                law, signals)
+            return False
+        return True
 
     def _residual(self, theta, shift=None):
         p = self.transform_.full(theta)
@@ -393,34 +416,80 @@ def block_means(x: np.ndarray, stride: int) -> tuple[np.ndarray, np.ndarray]:
     return np.where(count > 0, (csum[b] - csum[a]) / np.maximum(count, 1), 0.0), count
 
 
+#: the fewest samples, and comparison windows, at which the law must be defined for a fit
+MIN_DEFINED, MIN_DEFINED_NODES = 20, 5
+
+
+def _raw_inputs(signals, law, smoothed: np.ndarray) -> np.ndarray:
+    """The law's inputs (n_u, n) as measured, the smoothed value where a sample is missing."""
+    if not law.inputs:
+        return np.zeros((0, signals.n))
+    raw = np.array([signals.raw(law.column(name)) for name in law.inputs])
+    return np.where(np.isfinite(raw), raw, smoothed)
+
+
+def undefined_diagnostics(diagnostics: dict, law, signals, bad: np.ndarray, inputs: np.ndarray,
+                          observed: np.ndarray) -> int:
+    """Record the samples ``bad`` (n,) at which the law's output is not defined and which the
+    fit leaves out: ``n_undefined``, ``undefined_s`` (their duration), ``undefined`` (how many
+    spans, the first's time and inputs) into ``diagnostics``; returns the number of samples
+    that remain (``observed``, present in the law's columns, and defined)."""
+    n_bad = int(np.count_nonzero(bad))
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], bad.astype(np.int8), [0]])))
+    starts, ends = edges[::2], edges[1::2]
+    k = int(starts[0])
+    at = ", ".join(f"{name} = {v[k]:.6g}" for name, v in zip(law.inputs, inputs))
+    diagnostics["n_undefined"] = n_bad
+    diagnostics["undefined_s"] = float(n_bad * signals.dt)
+    diagnostics["undefined"] = (f"the law's output is not defined at {n_bad} of {signals.n} samples in "
+                                f"{starts.size} span(s), the first t = {signals.time[k]:.6g}-"
+                                f"{signals.time[ends[0] - 1]:.6g} s ({at}): left out of the residual, the "
+                                f"states integrated through")
+    return int(np.count_nonzero(observed & ~bad))
+
+
 def _undefined_note(law, signals) -> str:
     """Why a fit's residual is not finite, where it is the law itself: the samples at which
     its coefficient or a rate is not finite at the measured inputs (parameters at their
-    defaults, states at 1), e.g. ``log(v_r/v_0)`` in a hold at ``v_r = 0``; "" if none."""
-    import sympy
-
+    defaults, states at 1), e.g. a rate ``v_r*log(v_r)`` in a hold at ``v_r = 0``, naming
+    which expressions; "" if none."""
     fl = law.law
     if fl is None or not law.inputs:
         return ""
-    symbols = [*fl.inputs, *fl.params, *fl.states]
     values = [signals.raw(law.column(name)) for name in law.inputs]
-    args = [*values, *[law.defaults.get(p.name, 1.0) for p in fl.params], *[1.0] * len(fl.states)]
     present = np.all([np.isfinite(v) for v in values], axis=0)
-    bad = np.zeros(present.size, dtype=bool)
-    try:
-        for expr in [fl.coefficient, *list(fl.rates)]:
-            with np.errstate(all="ignore"):
-                out = np.asarray(sympy.lambdify(symbols, expr, modules="numpy")(*args), dtype=np.complex128)
-            bad |= np.broadcast_to(~np.isfinite(out) | (out.imag != 0), present.shape)
-    except Exception:   # noqa: BLE001 - a diagnosis only: no note rather than a second failure
-        return ""
+    named = [("its coefficient", fl.coefficient),
+             *((f"the rate of {s.name}", r) for s, r in zip(fl.states, list(fl.rates)))]
+    bad, which = _not_finite(fl, law, values, present, named)
     where = np.flatnonzero(present & bad)
     if not where.size:
         return ""
     k = int(where[0])
     at = ", ".join(f"{name} = {v[k]:.6g}" for name, v in zip(law.inputs, values))
-    return (f"; the law is not defined at {where.size} of {present.size} samples, where its coefficient or a "
-            f"rate is not finite (first at t = {signals.time[k]:.6g} s: {at}; a hold or a reversal of the inputs?)")
+    return (f"; the law is not defined at {where.size} of {present.size} samples, where {' and '.join(which)} "
+            f"{'is' if len(which) == 1 else 'are'} not finite (first at t = {signals.time[k]:.6g} s: {at}; a hold "
+            "or a reversal of the inputs?)")
+
+
+def _not_finite(fl, law, values, present, named) -> tuple[np.ndarray, list]:
+    """Samples (n,) at which any of the ``named`` (label, sympy expression) is not finite or
+    not real, and the labels of those that are somewhere; nothing on an evaluation error."""
+    import sympy
+
+    symbols = [*fl.inputs, *fl.params, *fl.states]
+    args = [*values, *[law.defaults.get(p.name, 1.0) for p in fl.params], *[1.0] * len(fl.states)]
+    bad, which = np.zeros(present.size, dtype=bool), []
+    try:
+        for label, expr in named:
+            with np.errstate(all="ignore"):
+                out = np.asarray(sympy.lambdify(symbols, expr, modules="numpy")(*args), dtype=np.complex128)
+            here = np.broadcast_to(~np.isfinite(out) | (out.imag != 0), present.shape) & present
+            if here.any():
+                bad |= here
+                which.append(label)
+    except Exception:   # noqa: BLE001 - a diagnosis only: no note rather than a second failure
+        return np.zeros(present.size, dtype=bool), []
+    return bad, which
 
 
 class OutputError(_LeastSquares):
@@ -459,10 +528,51 @@ class OutputError(_LeastSquares):
         self._compile_residual(smoothed)
         self.solution_ = None
         self.start_params_ = self._start_parameters()
+        self.undefined_ = None
+        if not self._mask_undefined(signals, inputs, stride):
+            return self
         if not self._solve(self.start_params_):
             return self
         self._finish(signals)
         return self
+
+    def _mask_undefined(self, signals, inputs: np.ndarray, stride: int) -> bool:
+        """Leave out of the residual the comparison windows where an output of the law is not
+        defined while its states are: the law simulated at the start parameters along the
+        measured inputs, each output evaluated at every sample's inputs (the states of the
+        sample's window); a window with a sample where an output is not finite (``log(v_r)``
+        in a hold at ``v_r = 0``, where ``theta`` integrates) gets weight 0 for that output and
+        counts as not present. The states still integrate through it. Diagnostics
+        ``n_undefined`` / ``undefined_s`` (samples and their duration) and ``undefined``
+        (where, in words) when there are any. False (the fit failed, with the reason) when
+        fewer than :data:`MIN_DEFINED` samples remain; a simulation whose states are not
+        finite is left to the solver, whose failure names the rate (:func:`_undefined_note`)."""
+        law = self.law
+        p = np.array([self.start_params_.get(k, law.defaults.get(k, np.nan)) for k in law.params], dtype=np.float64)
+        z = self._extra0()[:self.n_free_states_]
+        with np.errstate(all="ignore"):
+            X, H = (np.asarray(a, dtype=np.float64) for a in
+                    self.casadi_.simulate_function(self.nodes_.size)(p, z, self.xm_, self.u_, self.dt_))
+        if not np.all(np.isfinite(X)) or not np.all(np.isfinite(p)):
+            return True
+        raw = _raw_inputs(signals, law, inputs)
+        node = np.minimum((np.arange(signals.n) + stride // 2) // stride, self.nodes_.size - 1)
+        with np.errstate(all="ignore"):
+            Hraw = np.asarray(self.casadi_.output.map(signals.n)(X[:, node], raw, p), dtype=np.float64)
+        bad = ~np.isfinite(Hraw) & np.isfinite(raw).all(axis=0)
+        if not bad.any() and np.all(np.isfinite(H)):
+            return True
+        nodes_bad = np.array([block_means(np.where(b, 1.0, 0.0), stride)[0] > 0 for b in bad]) | ~np.isfinite(H)
+        self.W_ = self.W_ * ~nodes_bad
+        self.present_ = self.present_ & ~nodes_bad.any(axis=0)
+        self.undefined_ = nodes_bad
+        left = undefined_diagnostics(self.diagnostics_, law, signals, bad.any(axis=0), raw, self.observed(signals))
+        if left < MIN_DEFINED or np.count_nonzero(self.present_) < MIN_DEFINED_NODES:
+            self.status_ = "failed"
+            self.reason_ = (f"only {left} samples where the law is defined (need >= {MIN_DEFINED})"
+                            + _undefined_note(law, signals))
+            return False
+        return True
 
     def _output_signals(self, signals, mu_s: np.ndarray) -> tuple[dict, dict]:
         """Per output: its smoothed signal (the coefficient's own smoothing ``mu_s``, TVR for
@@ -606,8 +716,11 @@ class OutputError(_LeastSquares):
 
     def _finish(self, signals):
         p = self.transform_.full(self.solution_.theta[:len(self.transform_.names)])
-        _, H = self.simulate(p)
-        if not np.all(np.isfinite(H)):
+        X, H = self.simulate(p)
+        undefined = getattr(self, "undefined_", None)
+        undefined = np.zeros(H.shape, dtype=bool) if undefined is None else undefined
+        H = np.where(undefined, np.nan, H)          # not defined there: neither compared nor traced
+        if not np.all(np.isfinite(X)) or not np.all(np.isfinite(H) | undefined):
             self.status_, self.reason_ = "failed", "the fitted law diverges when simulated over the application"
             return
         seen = self.present_
