@@ -440,7 +440,7 @@ def undefined_diagnostics(diagnostics: dict, law, signals, bad: np.ndarray, inpu
     k = int(starts[0])
     at = ", ".join(f"{name} = {v[k]:.6g}" for name, v in zip(law.inputs, inputs))
     diagnostics["n_undefined"] = n_bad
-    diagnostics["undefined_s"] = float(n_bad * signals.dt)
+    diagnostics["undefined_s"] = float(f"{n_bad * signals.dt:.12g}")
     diagnostics["undefined"] = (f"the law's output is not defined at {n_bad} of {signals.n} samples in "
                                 f"{starts.size} span(s), the first t = {signals.time[k]:.6g}-"
                                 f"{signals.time[ends[0] - 1]:.6g} s ({at}): left out of the residual, the "

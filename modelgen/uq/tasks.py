@@ -47,7 +47,8 @@ class AppRecord:
     strategy: str = ""
     covariance: np.ndarray | None = None
     refitter: object = None
-    adequacy: dict = field(default_factory=dict)   # the fit's adequacy_* statistics (identify.adequacy)
+    adequacy: dict = field(default_factory=dict)   # the fit's adequacy_* statistics (identify.adequacy), and
+    #                                                the samples it left out where the law is not defined (n_undefined)
     posterior: tuple | None = None
     borrowed: tuple = ()
     likelihood: dict | None = None
@@ -93,7 +94,8 @@ def band_record(model: str, estimator, alphas) -> AppRecord:
     rec = AppRecord(model, int(fit.application), fit.status, fit.reason, coulomb=dict(fit.coulomb),
                     strategy=fit.strategy, covariance=fit.covariance, likelihood=fit.likelihood)
     rec.params = {k: float(v) for k, v in fit.params.items()}
-    rec.adequacy = {k: float(v) for k, v in fit.diagnostics.items() if k.startswith("adequacy_")}
+    rec.adequacy = {k: float(v) for k, v in fit.diagnostics.items()
+                    if k.startswith("adequacy_") or k in ("n_undefined", "undefined_s")}   # + samples left out
     if fit.status != "ok":
         rec.reason = rec.reason or "identification failed"
         return rec
