@@ -29,6 +29,11 @@ parameter: the median relative error, the robust SD of ``z = (estimate - truth) 
 samples left out per application (``n_undefined``).
 
     python benchmarks/bench_slide_hold_slide.py [--seeds 20] [--dc 0.5 1.5] [--first-seed 0]
+                                                [--oe-step S] [--hold-noise M_PER_S]
+
+``--oe-step`` fits through the Python API with another comparison step (the one-sample
+velocity steps fall inside one 0.1 s window: a is a third of a standard error low there);
+``--hold-noise`` makes the speed sensor read noise in the holds instead of 0.
 
 Targets (issue 16 item 3): median error <= 10 %, SD(z) in [0.8, 1.25], coverage 90-98 %.
 """
@@ -81,9 +86,11 @@ def integrate_theta(t: np.ndarray, v: np.ndarray, theta0: float, d_c: float) -> 
     return out
 
 
-def procedure(seed: int, d_c: float, first_id: int = 1):
+def procedure(seed: int, d_c: float, first_id: int = 1, hold_noise: float = 0.0):
     """Rows (time, application, mu, temperature, normal_force, velocity) of one test, and the
-    applications' hold durations."""
+    applications' hold durations. ``hold_noise``: white noise (m/s) of the speed sensor in the
+    holds, where it reads exactly 0 by default (the reader takes the magnitude of a negative
+    reading, so such a hold reads small positive speeds, at which the law is defined)."""
     rng = np.random.default_rng(seed)
     holds = rng.permutation(HOLDS)
     theta = d_c / 1.0 * rng.uniform(0.5, 2.0)          # where the test starts: near steady at v1
@@ -98,21 +105,23 @@ def procedure(seed: int, d_c: float, first_id: int = 1):
         last = mu[start - 1]
         mu[in_hold] = last - 0.03 * (1.0 - np.exp(-(t[in_hold] - t[start]) / 2.0))   # static, relaxing
         n = t.size
-        rows += zip(clock + t, np.full(n, first_id + i),
-                    mu + NOISE["mu"] * rng.standard_normal(n),
-                    25.0 + NOISE["temperature"] * rng.standard_normal(n),
-                    200.0 * (1.0 + NOISE["normal_force"] * rng.standard_normal(n)),
-                    v * (1.0 + NOISE["velocity"] * rng.standard_normal(n)))
+        columns = [mu + NOISE["mu"] * rng.standard_normal(n),
+                   25.0 + NOISE["temperature"] * rng.standard_normal(n),
+                   200.0 * (1.0 + NOISE["normal_force"] * rng.standard_normal(n)),
+                   v * (1.0 + NOISE["velocity"] * rng.standard_normal(n))]
+        if hold_noise > 0:
+            columns[3] = columns[3] + np.where(in_hold, hold_noise * rng.standard_normal(n), 0.0)
+        rows += zip(clock + t, np.full(n, first_id + i), *columns)
         theta = th[-1] + 3.0                              # the pause heals theta (v = 0)
         clock += t[-1] + 3.0
     return rows, holds
 
 
-def write(path: Path, seeds, d_c: float) -> dict:
+def write(path: Path, seeds, d_c: float, hold_noise: float = 0.0) -> dict:
     """One rig CSV of every seed's procedure; application id -> (seed, hold)."""
     table, info = [], {}
     for s in seeds:
-        rows, holds = procedure(s, d_c, first_id=len(info) + 1)
+        rows, holds = procedure(s, d_c, first_id=len(info) + 1, hold_noise=hold_noise)
         for h in holds:
             info[len(info) + 1] = (s, float(h))
         table += rows
@@ -123,9 +132,19 @@ def write(path: Path, seeds, d_c: float) -> dict:
     return info
 
 
-def fit(path: Path, out: Path) -> list[dict]:
+def fit(path: Path, out: Path, oe_step: float | None = None) -> list[dict]:
+    """``modelgen fit``'s parameters.csv rows; with ``oe_step`` the same fit through the Python
+    API with that comparison step (s; the CLI's is 0.1)."""
     from modelgen.cli import main
 
+    if oe_step is not None:
+        from modelgen.data import open_procedure
+        from modelgen.identify.fit import fit_procedure, parameter_rows
+        from modelgen.uq.tasks import prepared_law
+        from modelgen.workspace import Workspace
+
+        law = prepared_law(Workspace(), "hoffmann_ratestate")
+        return parameter_rows(fit_procedure(open_procedure(str(path)), law, options={"oe_step": oe_step}))
     try:
         main(["-q", "fit", "--data", str(path), "--model", "hoffmann_ratestate", "--out", str(out), "--jobs", "1"])
     except SystemExit as exc:       # every application failed: parameters.csv is still written
@@ -171,18 +190,23 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--dc", type=float, nargs="+", default=[0.5, 1.5])
+    ap.add_argument("--oe-step", type=float, default=None,
+                    help="output error's comparison step, s, through the Python API (default: modelgen fit's 0.1)")
+    ap.add_argument("--hold-noise", type=float, default=0.0,
+                    help="speed sensor noise in the holds, m/s (default 0: the hold reads 0)")
     args = ap.parse_args(argv)
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     print(f"slide-hold-slide, rate-and-state (ageing law), seeds {seeds.start}-{seeds.stop - 1}, "
-          f"{len(HOLDS)} holds {HOLDS} s per seed, truth mu_0 {TRUTH['mu_0']}, a {TRUTH['a']}, b {TRUTH['b']}")
+          f"{len(HOLDS)} holds {HOLDS} s per seed, truth mu_0 {TRUTH['mu_0']}, a {TRUTH['a']}, b {TRUTH['b']}; "
+          f"oe_step {args.oe_step if args.oe_step is not None else 0.1} s, hold speed noise {args.hold_noise:g} m/s")
     print("| D_c (m) | parameter | median rel. error | median z | robust SD(z) | 95 % cover | verdict |")
     print("|---|---|---|---|---|---|---|")
     notes = []
     with tempfile.TemporaryDirectory() as tmp:
         for d_c in args.dc:
             path = Path(tmp) / f"shs_{d_c:g}.csv"
-            info = write(path, seeds, d_c)
-            res = table(fit(path, Path(tmp) / f"fit_{d_c:g}"), info, d_c)
+            info = write(path, seeds, d_c, args.hold_noise)
+            res = table(fit(path, Path(tmp) / f"fit_{d_c:g}", args.oe_step), info, d_c)
             for p in PARAMS:
                 r = res[p]
                 print(f"| {d_c:g} | {p} | {100 * r['median_err']:.2f} % | {r['median_z']:+.2f} | {r['sd_z']:.2f} | "

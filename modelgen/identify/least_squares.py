@@ -368,7 +368,8 @@ class AlgebraicLeastSquares(_LeastSquares):
         law = self.law
         p = np.array([law.defaults.get(k, np.nan) for k in law.params], dtype=np.float64)
         raw = _raw_inputs(signals, law, self.u_)
-        bad = ~np.isfinite(self._curve(p)) | ~np.isfinite(self._curve(p, raw))
+        bad = ~np.isfinite(self._curve(p)) | _not_defined(lambda u: self._curve(p, u), raw,
+                                                          _noise_band(raw, self.u_))[0]
         if not bad.any():
             return True
         left = undefined_diagnostics(self.diagnostics_, law, signals, bad, raw, self.observed_)
@@ -418,6 +419,35 @@ def block_means(x: np.ndarray, stride: int) -> tuple[np.ndarray, np.ndarray]:
 
 #: the fewest samples, and comparison windows, at which the law must be defined for a fit
 MIN_DEFINED, MIN_DEFINED_NODES = 20, 5
+#: an input sample within this many robust noise levels of an input value where the law's
+#: output is not defined does not measure the law: a hold whose speed sensor reads noise
+#: about 0 (the reader takes its magnitude) is a hold. Without it, slide-hold-slide records
+#: with 0.5 mm/s of speed noise in the holds gave every application ``ok`` with a 63 % and
+#: b 60 % off (z -36 and -14; benchmarks/bench_slide_hold_slide.py --hold-noise 0.0005)
+NOISE_BAND = 3.0
+
+
+def _noise_band(raw: np.ndarray, smoothed: np.ndarray) -> np.ndarray:
+    """(n_u, 1): :data:`NOISE_BAND` robust noise levels of each input, 1.4826 MAD of the raw
+    input about its quadratic smoothing (0 for a noise-free input)."""
+    if not raw.size:
+        return np.zeros((raw.shape[0], 1))
+    d = raw - smoothed
+    level = [1.4826 * float(np.median(np.abs(x[np.isfinite(x)] - np.median(x[np.isfinite(x)]))))
+             if np.isfinite(x).any() else 0.0 for x in d]
+    return NOISE_BAND * np.array(level)[:, None]
+
+
+def _not_defined(evaluate, raw: np.ndarray, band: np.ndarray) -> np.ndarray:
+    """(n_out, n) bool: per output the samples at which ``evaluate(inputs)`` (outputs (n_out,
+    n)) is not finite at the measured inputs or at either end of their noise ``band`` (n_u,
+    1), every input moved together; only samples whose inputs are all finite."""
+    bad = False
+    for shift in ((0.0, -1.0, 1.0) if np.any(band > 0) else (0.0,)):
+        with np.errstate(all="ignore"):
+            out = np.atleast_2d(np.asarray(evaluate(raw + shift * band), dtype=np.float64))
+        bad = bad | ~np.isfinite(out)
+    return bad & np.isfinite(raw).all(axis=0)
 
 
 def _raw_inputs(signals, law, smoothed: np.ndarray) -> np.ndarray:
@@ -441,7 +471,8 @@ def undefined_diagnostics(diagnostics: dict, law, signals, bad: np.ndarray, inpu
     at = ", ".join(f"{name} = {v[k]:.6g}" for name, v in zip(law.inputs, inputs))
     diagnostics["n_undefined"] = n_bad
     diagnostics["undefined_s"] = float(f"{n_bad * signals.dt:.12g}")
-    diagnostics["undefined"] = (f"the law's output is not defined at {n_bad} of {signals.n} samples in "
+    diagnostics["undefined"] = (f"the law's output is not defined at {n_bad} of {signals.n} samples (at the "
+                                f"measured inputs or within {NOISE_BAND:g} noise levels of them) in "
                                 f"{starts.size} span(s), the first t = {signals.time[k]:.6g}-"
                                 f"{signals.time[ends[0] - 1]:.6g} s ({at}): left out of the residual, the "
                                 f"states integrated through")
@@ -557,9 +588,8 @@ class OutputError(_LeastSquares):
             return True
         raw = _raw_inputs(signals, law, inputs)
         node = np.minimum((np.arange(signals.n) + stride // 2) // stride, self.nodes_.size - 1)
-        with np.errstate(all="ignore"):
-            Hraw = np.asarray(self.casadi_.output.map(signals.n)(X[:, node], raw, p), dtype=np.float64)
-        bad = ~np.isfinite(Hraw) & np.isfinite(raw).all(axis=0)
+        output = self.casadi_.output.map(signals.n)
+        bad = _not_defined(lambda u: output(X[:, node], u, p), raw, _noise_band(raw, inputs))
         if not bad.any() and np.all(np.isfinite(H)):
             return True
         nodes_bad = np.array([block_means(np.where(b, 1.0, 0.0), stride)[0] > 0 for b in bad]) | ~np.isfinite(H)
