@@ -117,3 +117,40 @@ def test_a_law_without_states_leaves_out_the_samples_where_it_is_undefined(tmp_p
     assert int(f["n_undefined"]) == int(np.count_nonzero(v == 0)), f
     assert abs(float(f["c"]) - 0.006) <= 3.0 * float(f["se_c"]) and abs(float(f["c"]) / 0.006 - 1) < 0.1, f
     assert abs(float(f["mu_0"]) - 0.4) <= 3.0 * float(f["se_mu_0"]), f
+
+
+def test_a_hold_whose_speed_reads_noise_is_left_out_like_one_that_reads_zero(tmp_path):
+    """The speed sensor reads 0.5 mm/s of noise in the holds (the reader takes its magnitude):
+    the law is defined at those speeds, and before the noise band every application was ok
+    with a about 60 % off (z -36). Now nearly all held samples are left out (those whose
+    reading lies within 3 noise levels of 0) and the parameters are within 10 % again."""
+    bench = _bench()
+    data = tmp_path / "noisy_holds.csv"
+    info = bench.write(data, [3], 0.5, hold_noise=0.0005)
+    fits = _fit(tmp_path, data)
+    truth = {**bench.TRUTH, "D_c": 0.5}
+    for f in fits:
+        assert f["status"] == "ok", f
+        held = round(info[int(f["application"])][1] * bench.RATE_HZ)
+        assert 0.9 * held <= int(f["n_undefined"]) <= held, (f["n_undefined"], held)
+        for p in bench.PARAMS:
+            assert abs(float(f[p]) / truth[p] - 1.0) < 0.10, (p, f[p], f["application"])
+
+
+def test_discovery_of_the_coefficient_leaves_the_holds_out_of_its_regressions(tmp_path):
+    """``fit --discover`` regresses the coefficient on speed terms (``log(v)``, the ageing
+    ``log(theta)``): with the holds' rows in it (the speed clamped to 1e-6 of its maximum,
+    the static coefficient as a target) it called these rate-and-state records "outside the
+    library" (25 % unexplained). The holds are no rows now, theta heals through them, and
+    the ageing structure is found with its slip distance near D_c."""
+    bench = _bench()
+    data = tmp_path / "shs.csv"
+    bench.write(data, [0], 0.5)
+    main(["fit", "--data", str(data), "--model", "hoffmann_ratestate", "--discover", "--out", str(tmp_path / "fit"),
+          "--jobs", "1"])
+    with open(tmp_path / "fit" / "discovery_coefficient.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    (chosen,) = [r for r in rows if r["chosen"] == "True"]
+    assert "log(theta)" in chosen["terms"] and chosen["verdict"] != "outside the library", chosen
+    assert float(chosen["unexplained"]) < 0.05, chosen
+    assert abs(float(chosen["scanned_median"]) / 0.5 - 1.0) < 0.05, chosen

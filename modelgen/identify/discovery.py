@@ -605,6 +605,21 @@ def _speed_input(prepared) -> str | None:
     return next((s.name for s in prepared.law.inputs if prepared.column(s.name) == "velocity"), None)
 
 
+def _while_sliding(signals, speed_column: str, smoothed: np.ndarray, coefficient_column: str) -> np.ndarray:
+    """The raw coefficient, NaN where the measured speed is at rest — at or below 0, or within
+    :data:`.least_squares.NOISE_BAND` robust noise levels of it (a hold of a slide-hold-slide
+    test): the library's ``log(v)`` is not defined there and the coefficient measured in a hold
+    is static friction, so those samples are no rows of the regressions; the ageing term still
+    integrates through them (:func:`.coefficient_library.scan` heals it over the hold's time)."""
+    from .least_squares import input_noise_band
+
+    raw = signals.raw(speed_column)
+    band = float(input_noise_band(raw[None, :], smoothed[None, :])[0, 0])
+    mu = signals.raw(coefficient_column).copy()
+    mu[np.isfinite(raw) & ~(raw - band > 0)] = np.nan
+    return mu
+
+
 def _coefficient_chunk(task) -> list:
     speed_column, coefficient_column, tau, apps, n_blocks = task
     out = []
@@ -615,7 +630,8 @@ def _coefficient_chunk(task) -> list:
         try:
             signals = Signals(app)
             v = signals.quadratic(speed_column, tau)
-            out.append(_coefficients.scan(int(app.id), signals.time, v, signals.raw(coefficient_column), n_blocks))
+            mu = _while_sliding(signals, speed_column, v, coefficient_column)
+            out.append(_coefficients.scan(int(app.id), signals.time, v, mu, n_blocks))
         except UserError:
             raise
         except Exception as exc:               # one bad application must not stop the procedure

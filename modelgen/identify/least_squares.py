@@ -369,7 +369,7 @@ class AlgebraicLeastSquares(_LeastSquares):
         p = np.array([law.defaults.get(k, np.nan) for k in law.params], dtype=np.float64)
         raw = _raw_inputs(signals, law, self.u_)
         bad = ~np.isfinite(self._curve(p)) | _not_defined(lambda u: self._curve(p, u), raw,
-                                                          _noise_band(raw, self.u_))[0]
+                                                          input_noise_band(raw, self.u_))[0]
         if not bad.any():
             return True
         left = undefined_diagnostics(self.diagnostics_, law, signals, bad, raw, self.observed_)
@@ -427,7 +427,7 @@ MIN_DEFINED, MIN_DEFINED_NODES = 20, 5
 NOISE_BAND = 3.0
 
 
-def _noise_band(raw: np.ndarray, smoothed: np.ndarray) -> np.ndarray:
+def input_noise_band(raw: np.ndarray, smoothed: np.ndarray) -> np.ndarray:
     """(n_u, 1): :data:`NOISE_BAND` robust noise levels of each input, 1.4826 MAD of the raw
     input about its quadratic smoothing (0 for a noise-free input)."""
     if not raw.size:
@@ -589,7 +589,7 @@ class OutputError(_LeastSquares):
         raw = _raw_inputs(signals, law, inputs)
         node = np.minimum((np.arange(signals.n) + stride // 2) // stride, self.nodes_.size - 1)
         output = self.casadi_.output.map(signals.n)
-        bad = _not_defined(lambda u: output(X[:, node], u, p), raw, _noise_band(raw, inputs))
+        bad = _not_defined(lambda u: output(X[:, node], u, p), raw, input_noise_band(raw, inputs))
         if not bad.any() and np.all(np.isfinite(H)):
             return True
         nodes_bad = np.array([block_means(np.where(b, 1.0, 0.0), stride)[0] > 0 for b in bad]) | ~np.isfinite(H)
