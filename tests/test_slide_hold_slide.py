@@ -133,6 +133,7 @@ def test_a_hold_whose_speed_reads_noise_is_left_out_like_one_that_reads_zero(tmp
         assert f["status"] == "ok", f
         held = round(info[int(f["application"])][1] * bench.RATE_HZ)
         assert 0.9 * held <= int(f["n_undefined"]) <= held, (f["n_undefined"], held)
+        assert 0 < int(f["n_at_rest"]) <= int(f["n_undefined"]), f     # their speed taken as 0 for theta
         for p in bench.PARAMS:
             assert abs(float(f[p]) / truth[p] - 1.0) < 0.10, (p, f[p], f["application"])
 

@@ -468,7 +468,7 @@ def _weighted(progress, total: int, n_tasks: int):
 
 
 #: the diagnostics of the samples a fit left out because the law's output is not defined there
-UNDEFINED_COLUMNS = ("n_undefined", "undefined_s", "undefined")
+UNDEFINED_COLUMNS = ("n_undefined", "undefined_s", "undefined", "n_at_rest")
 
 
 def parameter_rows(fits: list[ApplicationFit]) -> list[dict]:

@@ -438,6 +438,31 @@ def input_noise_band(raw: np.ndarray, smoothed: np.ndarray) -> np.ndarray:
     return NOISE_BAND * np.array(level)[:, None]
 
 
+def _to_edge(evaluate, raw: np.ndarray, band: np.ndarray, bad: np.ndarray, steps: int = 40) -> np.ndarray:
+    """``raw`` (n_u, n) with each ``bad`` sample at which ``evaluate`` is finite at the measured
+    inputs moved along its noise ``band`` towards where it is not, to the last point before
+    it stops being finite (bisection in ``steps`` halvings): the input of a reading within
+    noise of a value where the law is not defined, at that value. ``raw`` itself when none."""
+    def undefined(u):
+        with np.errstate(all="ignore"):
+            return ~np.isfinite(np.atleast_2d(np.asarray(evaluate(u), dtype=np.float64))).all(axis=0)
+
+    todo = bad & ~undefined(raw)
+    if not todo.any():
+        return raw
+    out = raw.copy()
+    for direction in (-1.0, 1.0):
+        sel = todo & undefined(raw + direction * band)
+        lo, hi = np.zeros(raw.shape[1]), np.ones(raw.shape[1])
+        for _ in range(steps):
+            mid = 0.5 * (lo + hi)
+            gone = undefined(raw + direction * mid * band)
+            lo, hi = np.where(gone, lo, mid), np.where(gone, mid, hi)
+        out[:, sel] = (raw + direction * lo * band)[:, sel]
+        todo &= ~sel
+    return out
+
+
 def _not_defined(evaluate, raw: np.ndarray, band: np.ndarray) -> np.ndarray:
     """(n_out, n) bool: per output the samples at which ``evaluate(inputs)`` (outputs (n_out,
     n)) is not finite at the measured inputs or at either end of their noise ``band`` (n_u,
@@ -567,6 +592,23 @@ class OutputError(_LeastSquares):
         self._finish(signals)
         return self
 
+    def _rest_inputs(self, signals, evaluate, raw, band, bad, inputs, stride) -> None:
+        """The states' inputs at the samples that are undefined only within their noise band
+        (a hold read as noise about 0): moved to the edge of the region where the output is
+        not defined (:func:`_to_edge`; the speed to 0, not the folded noise's mean 0.4 mm/s,
+        which the ageing law integrated as creep: b 0.4 standard errors high, 80 % coverage),
+        and the grid inputs ``u_`` rebuilt from them; ``n_at_rest`` counts them."""
+        moved = _to_edge(evaluate, raw, band, bad)
+        if moved is raw:
+            return
+        self.diagnostics_["n_at_rest"] = int(np.count_nonzero((moved != raw).any(axis=0)))
+        if stride <= 1:
+            self.u_ = np.where(moved != raw, moved, inputs)[:, self.nodes_]
+            return
+        for i in range(moved.shape[0]):
+            mean, count = block_means(moved[i], stride)
+            self.u_[i] = np.where(count > 0, mean, inputs[i, self.nodes_])
+
     def _mask_undefined(self, signals, inputs: np.ndarray, stride: int) -> bool:
         """Leave out of the residual the comparison windows where an output of the law is not
         defined while its states are: the law simulated at the start parameters along the
@@ -589,9 +631,11 @@ class OutputError(_LeastSquares):
         raw = _raw_inputs(signals, law, inputs)
         node = np.minimum((np.arange(signals.n) + stride // 2) // stride, self.nodes_.size - 1)
         output = self.casadi_.output.map(signals.n)
-        bad = _not_defined(lambda u: output(X[:, node], u, p), raw, input_noise_band(raw, inputs))
+        band = input_noise_band(raw, inputs)
+        bad = _not_defined(lambda u: output(X[:, node], u, p), raw, band)
         if not bad.any() and np.all(np.isfinite(H)):
             return True
+        self._rest_inputs(signals, lambda u: output(X[:, node], u, p), raw, band, bad.any(axis=0), inputs, stride)
         nodes_bad = np.array([block_means(np.where(b, 1.0, 0.0), stride)[0] > 0 for b in bad]) | ~np.isfinite(H)
         self.W_ = self.W_ * ~nodes_bad
         self.present_ = self.present_ & ~nodes_bad.any(axis=0)

@@ -95,7 +95,7 @@ def band_record(model: str, estimator, alphas) -> AppRecord:
                     strategy=fit.strategy, covariance=fit.covariance, likelihood=fit.likelihood)
     rec.params = {k: float(v) for k, v in fit.params.items()}
     rec.adequacy = {k: float(v) for k, v in fit.diagnostics.items()
-                    if k.startswith("adequacy_") or k in ("n_undefined", "undefined_s")}   # + samples left out
+                    if k.startswith("adequacy_") or k in ("n_undefined", "undefined_s", "n_at_rest")}
     if fit.status != "ok":
         rec.reason = rec.reason or "identification failed"
         return rec
