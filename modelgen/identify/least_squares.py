@@ -21,6 +21,13 @@ is the sandwich of :mod:`.covariance` (output error: the meat from the noise of 
 output, :func:`.covariance.noise_meat`) mapped to the parameters' units. A parameter in an exactly
 degenerate direction of the Jacobian, or with a standard error above ``max_rel_se`` times
 its value, is NaN and the application ``non-identifiable`` with the reason.
+
+Where the law's output is not defined at some samples while its states are (``log(v_r)``
+in a hold at ``v_r = 0``, where the ageing law heals), both strategies leave those samples
+out of the residual (weight 0; output error integrates the states through them) and record
+them (:func:`undefined_diagnostics`); a sample whose inputs come within
+:data:`NOISE_BAND` noise levels of such a value counts too. A rate that is not defined
+there fails the fit, naming it (:func:`_undefined_note`).
 """
 
 from __future__ import annotations
