@@ -155,3 +155,19 @@ def test_discovery_of_the_coefficient_leaves_the_holds_out_of_its_regressions(tm
     assert "log(theta)" in chosen["terms"] and chosen["verdict"] != "outside the library", chosen
     assert float(chosen["unexplained"]) < 0.05, chosen
     assert abs(float(chosen["scanned_median"]) / 0.5 - 1.0) < 0.05, chosen
+
+
+@pytest.mark.slow
+def test_a_study_on_slide_hold_slide_records_evaluates_every_application(tmp_path):
+    """``modelgen run`` on the records: every application ok and evaluated (finite max Re),
+    the samples each fit left out in applications.csv."""
+    bench = _bench()
+    data = tmp_path / "shs.csv"
+    info = bench.write(data, [1], 0.5)
+    main(["run", "--data", str(data), "--models", "hoffmann_ratestate", "--out", str(tmp_path / "study")])
+    with open(tmp_path / "study" / "applications.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 5
+    for r in rows:
+        assert r["status"] == "ok" and np.isfinite(float(r["max_re_nominal"])), r
+        assert int(float(r["n_undefined"])) == round(info[int(r["application"])][1] * bench.RATE_HZ), r
