@@ -445,7 +445,23 @@ def input_noise_band(raw: np.ndarray, smoothed: np.ndarray) -> np.ndarray:
     return NOISE_BAND * np.array(level)[:, None]
 
 
-def _to_edge(evaluate, raw: np.ndarray, band: np.ndarray, bad: np.ndarray, steps: int = 40) -> np.ndarray:
+_NUMPY_OUTPUTS: dict = {}
+
+
+def _numpy_outputs(fl):
+    """The law's outputs as one numpy function of (states..., inputs..., parameters...) in
+    the law's orders (sympy ``lambdify``, built once per law and process): evaluated at every
+    sample many times over by :func:`_to_edge`, where a casadi call cost 4-9 ms a time."""
+    key = (fl.name, str(fl.coefficient), tuple(fl.outputs), str(fl.rates))
+    if key not in _NUMPY_OUTPUTS:
+        import sympy as sp
+
+        exprs = [sp.sympify(fl.outputs[name][1]) for name in fl.outputs]
+        _NUMPY_OUTPUTS[key] = sp.lambdify([*fl.states, *fl.inputs, *fl.params], exprs, modules="numpy")
+    return _NUMPY_OUTPUTS[key]
+
+
+def _to_edge(evaluate, raw: np.ndarray, band: np.ndarray, bad: np.ndarray, steps: int = 30) -> np.ndarray:
     """``raw`` (n_u, n) with each ``bad`` sample at which ``evaluate`` is finite at the measured
     inputs moved along its noise ``band`` towards where it is not, to the last point before
     it stops being finite (bisection in ``steps`` halvings): the input of a reading within
@@ -637,12 +653,17 @@ class OutputError(_LeastSquares):
             return True
         raw = _raw_inputs(signals, law, inputs)
         node = np.minimum((np.arange(signals.n) + stride // 2) // stride, self.nodes_.size - 1)
-        output = self.casadi_.output.map(signals.n)
+        output = _numpy_outputs(law.law)
+        states = list(X[:, node])
+
+        def evaluate(u):
+            return np.array([np.broadcast_to(h, (signals.n,)) for h in output(*states, *u, *p)], dtype=np.float64)
+
         band = input_noise_band(raw, inputs)
-        bad = _not_defined(lambda u: output(X[:, node], u, p), raw, band)
+        bad = _not_defined(evaluate, raw, band)
         if not bad.any() and np.all(np.isfinite(H)):
             return True
-        self._rest_inputs(signals, lambda u: output(X[:, node], u, p), raw, band, bad.any(axis=0), inputs, stride)
+        self._rest_inputs(signals, evaluate, raw, band, bad.any(axis=0), inputs, stride)
         nodes_bad = np.array([block_means(np.where(b, 1.0, 0.0), stride)[0] > 0 for b in bad]) | ~np.isfinite(H)
         self.W_ = self.W_ * ~nodes_bad
         self.present_ = self.present_ & ~nodes_bad.any(axis=0)
