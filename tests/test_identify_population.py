@@ -281,3 +281,27 @@ def test_misfit_note_names_the_output_whose_residual_is_not_noise():
     # what the parameters mean under model error, and what the interval leaves out
     assert "effective law" in note and "not material constants" in note and "varies within an application" in note
     assert "does not cover" in note
+
+
+def test_an_application_off_the_procedures_scale_is_flagged_and_does_not_break_the_population():
+    # one regression that broke down numerically (coefficients ~1e196 with a small stated
+    # variance, as a drag whose inputs do not vary gave): before, the EM diverged, no
+    # application got a posterior and nothing said so
+    rng = np.random.default_rng(3)
+    n = 40
+    a = 2.0 * np.exp(0.1 * rng.standard_normal(n))
+    b = 3.0 * np.exp(0.1 * rng.standard_normal(n))
+    est = np.column_stack([a, a * b]) * (1.0 + 0.02 * rng.standard_normal((n, 2)))
+    est[5] = [3e196, -4e193]
+    records = []
+    for i in range(n):
+        cov = np.diag((0.02 * np.abs(est[i]) if i != 5 else np.array([2.5, 1e-6])) ** 2)
+        records.append(AppRecord("m", i + 1, "non-identifiable" if i == 5 else "ok", "", params={"a": a[i], "b": b[i]},
+                                 covariance=np.diag([1e-4, 1e-4]),
+                                 likelihood={"space": "coefficients", "estimate": est[i], "covariance": cov}))
+    entry = pool_records(records, ("a", "b"), _Library())
+    assert entry["available"] and entry["converged"] and np.isfinite(entry["log_likelihood"])
+    assert entry["n_applications"] == n - 1 and entry["n_left_out"] == 1
+    assert records[5].posterior is None and "not pooled" in records[5].reason
+    assert all(r.posterior is not None for k, r in enumerate(records) if k != 5)
+    np.testing.assert_allclose(entry["population"]["median"]["b"], 3.0, rtol=0.1)

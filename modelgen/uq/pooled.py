@@ -69,9 +69,27 @@ def _parameter_arrays(records, names):
     return x, C, enter
 
 
+#: an estimate component more than this many times the median |estimate| of that component
+#: over the entering applications is not an estimate at the procedure's scale (a regression
+#: that broke down numerically: seen as 1e196 on a drag whose inputs do not vary); the
+#: application's likelihood does not enter the population (it stays flagged, without posterior)
+OFF_SCALE = 1e3
+
+
+def _off_scale(x: np.ndarray, enter: np.ndarray) -> np.ndarray:
+    """(n,) bool: entering applications with some component off the procedure's scale
+    (:data:`OFF_SCALE`)."""
+    with np.errstate(invalid="ignore"):
+        med = np.array([np.median(np.abs(col[enter & np.isfinite(col)])) if np.any(enter & np.isfinite(col))
+                        else np.inf for col in x.T])
+        return enter & np.any(np.abs(x) > OFF_SCALE * med[None, :], axis=1)
+
+
 def _coefficient_arrays(records):
     """Coefficient estimates (n, K), covariances (n, K, K) and the applications (n,) that
-    enter, from the equation-error likelihoods; None when some usable fit has none."""
+    enter, from the equation-error likelihoods; None when some usable fit has none. An
+    application whose estimate is off the procedure's scale (:func:`_off_scale`) does not
+    enter."""
     entering = [r for r in records if _enters(r)]
     if not entering or any(r.likelihood is None or r.likelihood.get("space") != "coefficients" for r in entering):
         return None
@@ -83,7 +101,7 @@ def _coefficient_arrays(records):
     for i, rec in enumerate(records):
         if _enters(rec) and rec.likelihood["estimate"].size == K:
             x[i], C[i], enter[i] = rec.likelihood["estimate"], rec.likelihood["covariance"], True
-    return x, C, enter
+    return x, C, enter & ~_off_scale(x, enter)
 
 
 def coefficient_map(library):
@@ -148,7 +166,7 @@ def _pooling_space(records: list, names: tuple, library):
         x, C, enter = coefficients
         return "coefficients", x, C, enter, [f"c{k}" for k in range(x.shape[1])], np.zeros(x.shape[1], dtype=bool)
     x, C, enter = _parameter_arrays(records, names)
-    return "parameters", x, C, enter, list(names), None
+    return "parameters", x, C, enter & ~_off_scale(x, enter), list(names), None
 
 
 def _too_few_complete(records: list, enter: np.ndarray) -> str | None:
@@ -237,6 +255,15 @@ def _population_centre(records: list, names: tuple, theta: np.ndarray) -> dict |
             "sd_log": {k: float(np.nanstd(logs[:, m])) for m, k in enumerate(names) if positive[m]}}
 
 
+def _flag_off_scale(records: list, enter: np.ndarray) -> None:
+    """Say on every application that could enter but does not (its estimate off the
+    procedure's scale) why it has no posterior."""
+    for rec, e in zip(records, enter):
+        if _enters(rec) and not e and (rec.covariance is not None or rec.likelihood is not None):
+            rec.reason = (f"{rec.reason}; " if rec.reason else "") + (
+                f"not pooled: its estimate lies more than {OFF_SCALE:g} times the procedure's median off scale")
+
+
 def pool_records(records: list, names: tuple, library=None, population=None) -> dict:
     """Fit the population of one model's applications and attach every posterior.
 
@@ -266,10 +293,13 @@ def pool_records(records: list, names: tuple, library=None, population=None) -> 
     pooled = _pooled_components(x, C)
     if not pooled.any():
         return {"available": False, "reason": "fewer than two applications determine any parameter", **base}
+    _flag_off_scale(records, enter)
     try:
         pop, replicas, post, own, rep = _population_posteriors(x, C, enter, pooled, labels, log, population)
     except (ValueError, np.linalg.LinAlgError) as exc:
         return {"available": False, "reason": f"population not estimable: {exc}", **base}
+    if not (np.isfinite(pop.log_likelihood) and post.usable.any()):
+        return {"available": False, "reason": "population not estimable: its likelihood is not finite", **base}
     theta, theta_cov = _in_parameters(space, library, *own)
     n_borrowing = _attach_posteriors(records, names, enter & post.usable, space, own, (theta, theta_cov),
                                      _stacked_replicates(rep))
