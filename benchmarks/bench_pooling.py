@@ -35,10 +35,25 @@ output-error``: every application fitted by output error (the pooling then runs 
 parameter space). Both say whether the sd given the data is set by the population model,
 the estimator, or the data.
 
+``--diagnose``: per seed, where the share's sd comes from, in max Re (1/s) per application:
+the RMS error of the own estimates' max Re and of the posterior points' against the truth,
+the same over the applications near the boundary (|true max Re| < 0.01) with the median
+stated sd (delta method of the fit's covariance; of the posterior covariance), robust SD(z)
+and median z; robust SD(z) per parameter of the own estimates; the sum of ``p_i (1 - p_i)``;
+and an *ideal*: every application's estimate drawn around its true parameters with its own
+fit's relative covariance, combined with the generator's population (log-normal, known) —
+the sd given the data an estimator as accurate as its covariance claims could reach with
+these applications. ``--sensor-drift off``: the COF and temperature sensors' drifts off
+(the generator's defaults keep them on with the model-error process off).
+``--fit-calibration N``: instead of the study, the per-application standard errors of
+``--strategy`` (auto: equation error) on N drags per seed, drifts off and on, against the
+noise-free twin's fit and against the truth (:func:`fit_calibration`).
+
 Usage (from the repository root)::
 
     python benchmarks/bench_pooling.py [--seeds 0-9] [--applications 120] [--ramp-start 0.6]
-        [--model-error on|off] [--oracle] [--strategy auto|output-error]
+        [--model-error on|off] [--oracle] [--strategy auto|output-error] [--diagnose]
+        [--sensor-drift on|off] [--fit-calibration N]
 
 The tables in docs/identification.md: ``--seeds 0-9`` (development: the accuracy floor of
 ``modelgen.uq.pooled`` was chosen on them) and ``--seeds 100-109`` (held out).
@@ -66,8 +81,10 @@ def _seeds(text: str) -> list[int]:
     return out
 
 
-def _procedure_file(folder: Path, ramp_start: float) -> Path:
-    """The built-in Ostermeyer procedure on the drags schedule with a weak ramp-in."""
+def _procedure_file(folder: Path, ramp_start: float, sensor_drift: bool = True) -> Path:
+    """The built-in Ostermeyer procedure on the drags schedule with a weak ramp-in; without
+    ``sensor_drift`` the COF sensor's random-walk offset and the temperature sensor's drift
+    are off (``[noise] mu_drift = temperature_drift = 0``)."""
     import modelgen
 
     shipped = Path(modelgen.__file__).parent / "models" / "procedures" / "ostermeyer_ak_master.toml"
@@ -75,6 +92,8 @@ def _procedure_file(folder: Path, ramp_start: float) -> Path:
     text = shipped.read_text().replace('law = "../ostermeyer.toml"', f'law = "{law.as_posix()}"')
     text = text.replace('schedule = "ak_master"', 'schedule = "drags"')
     text += f"\n[rig]\nramp_start_fraction = {ramp_start}\n"
+    if not sensor_drift:
+        text += "\n[noise]\nmu_drift = 0.0\ntemperature_drift = 0.0\n"
     path = folder / "weak_drags.toml"
     path.write_text(text)
     return path
@@ -158,6 +177,124 @@ def _by_distance(p: np.ndarray, power: np.ndarray, used: np.ndarray) -> np.ndarr
     return np.array([[np.sum(used & (band == b)), np.sum(v[band == b])] for b in range(len(DISTANCE_BANDS) - 1)])
 
 
+def _max_re(ms, theta: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """max Re (N,) at parameter rows ``theta`` (N, p), tribometer units, scale (N,)."""
+    from modelgen.uq.study import _model_units
+
+    params = {k: theta[:, j] for j, k in enumerate(ms.parameter_names)}
+    with np.errstate(all="ignore"):
+        return np.asarray(ms.evaluator.max_real(_model_units(ms.model.law, params, scale)), dtype=np.float64)
+
+
+def _delta_sd(ms, theta: np.ndarray, cov: np.ndarray, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """max Re (n,) at ``theta`` (n, p) and its sd (n,) by the delta method (central relative
+    differences) under ``cov`` (n, p, p); NaN where any of them is not finite."""
+    n, p = theta.shape
+    h = 1e-4 * np.abs(theta)
+    rows = [theta] + [theta + s * h * np.eye(p)[j] for j in range(p) for s in (1.0, -1.0)]
+    values = _max_re(ms, np.concatenate(rows), np.tile(scale, 2 * p + 1)).reshape(2 * p + 1, n)
+    g = np.stack([(values[1 + 2 * j] - values[2 + 2 * j]) / (2 * h[:, j]) for j in range(p)], axis=1)
+    with np.errstate(invalid="ignore"):
+        var = np.einsum("ni,nij,nj->n", g, np.where(np.isfinite(cov), cov, np.nan), g)
+    return values[0], np.sqrt(np.where(var >= 0, var, np.nan))
+
+
+def _own_arrays(ms, records) -> tuple[np.ndarray, np.ndarray]:
+    """Own estimates (n, p) and covariances (n, p, p) in tribometer units (NaN: none)."""
+    names, p = ms.parameter_names, len(ms.parameter_names)
+    x = np.full((len(records), p), np.nan)
+    C = np.full((len(records), p, p), np.nan)
+    for i, rec in enumerate(records):
+        c = rec.covariance
+        if rec.status in ("ok", "non-identifiable") and c is not None and np.shape(c) == (p, p):
+            x[i] = [rec.params.get(k, np.nan) for k in names]
+            C[i] = rec.covariance
+    return x, C
+
+
+def _ideal(ms, truth: np.ndarray, x: np.ndarray, C: np.ndarray, metadata: dict, scale: np.ndarray, true_re: np.ndarray,
+           seed: int, k: int = 400) -> dict:
+    """The sharpest P(stable | data) an estimator with these covariances could give: every
+    application's estimate drawn around its *true* parameters with its own fit's covariance
+    (relative, moved to the truth), combined with the *generator's* population (log-normal,
+    known), k posterior draws through the evaluator. Returns the share's sd given the data
+    and the error against the truth of this one pseudo-estimate (calibrated by construction
+    when the covariances are right)."""
+    from modelgen.identify.population import posteriors
+
+    names = tuple(ms.parameter_names)
+    pop = _generator_population(metadata, names, "parameters", None)
+    rng = np.random.default_rng([seed, 0x1DEA])
+    n, p = truth.shape
+    est = np.full_like(truth, np.nan)
+    Cn = np.full_like(C, np.nan)
+    for i in range(n):
+        with np.errstate(invalid="ignore"):
+            obs = np.isfinite(x[i]) & (x[i] > 0) & np.isfinite(np.diag(C[i])) & (np.diag(C[i]) > 0)
+        while obs.any() and not np.all(np.isfinite(C[i][np.ix_(obs, obs)])):
+            bad = (~np.isfinite(C[i][np.ix_(obs, obs)])).sum(axis=1)
+            obs[np.flatnonzero(obs)[np.argmax(bad)]] = False
+        if not obs.any():
+            continue
+        j = np.flatnonzero(obs)
+        rel = C[i][np.ix_(j, j)] / np.outer(x[i, j], x[i, j])     # relative, at the fit's own point
+        w, V = np.linalg.eigh(0.5 * (rel + rel.T))
+        z = V @ (np.sqrt(np.maximum(w, 0.0)) * rng.standard_normal(j.size))
+        est[i, j] = truth[i, j] * np.exp(z)
+        Cn[i][np.ix_(j, j)] = rel * np.outer(est[i, j], est[i, j])     # relative: rel in log space exactly
+    post = posteriors(pop, est, Cn)
+    pi = np.full(n, np.nan)
+    for i in np.flatnonzero(post.usable):
+        w, V = np.linalg.eigh(post.cov[i])
+        d = post.mean[i] + (rng.standard_normal((k, p)) * np.sqrt(np.maximum(w, 0.0))) @ V.T
+        re = _max_re(ms, np.exp(d), np.full(k, scale[i]))
+        ok = np.isfinite(re)
+        pi[i] = np.mean(re[ok] < 0) if ok.any() else np.nan
+    use = np.isfinite(pi)
+    stable = true_re < 0
+    return {"ideal_sd": float(np.sqrt(np.sum(pi[use] * (1 - pi[use]))) / use.sum()),
+            "ideal_err": float(np.mean(pi[use]) - np.mean(stable[use])), "ideal_n": int(use.sum())}
+
+
+def _diagnose(ms, before: list, metadata: dict, true_params: np.ndarray, true_re: np.ndarray, p_i: np.ndarray,
+              seed: int) -> dict:
+    """Per-application sharpness and error decomposition (module doc, ``diag_*``)."""
+    from modelgen.identify.calibration import robust_sd
+    from modelgen.uq.pooled import posterior_arrays
+
+    scale = np.asarray(ms.scale if ms.scale is not None else np.ones(len(before)), dtype=np.float64)
+    x, C = _own_arrays(ms, before)
+    complete = np.all(np.isfinite(x), axis=1) & np.all(np.isfinite(C.reshape(len(x), -1)), axis=1)
+    own_re, own_sd = _delta_sd(ms, np.where(complete[:, None], x, 1.0), np.where(complete[:, None, None], C, np.nan),
+                               scale)
+    own_re[~complete] = np.nan
+    mean, cov = posterior_arrays(ms)
+    has = np.all(np.isfinite(mean), axis=1)
+    post_re, post_sd = _delta_sd(ms, np.where(has[:, None], mean, 1.0), cov, scale)
+    post_re[~has] = np.nan
+    z_own = (own_re - true_re) / own_sd
+    z_post = (post_re - true_re) / post_sd
+    # per parameter, z of the own estimates (log where positive)
+    se = np.sqrt(np.einsum("nii->ni", C))
+    zp = (x - true_params) / se
+    near = np.abs(true_re) < 0.01
+    ideal = _ideal(ms, true_params, x, C, metadata, scale, true_re, seed)
+    used = np.isfinite(p_i)
+    return {"diag": {
+        "own_err": float(np.sqrt(np.nanmean((own_re - true_re) ** 2))),
+        "own_err_near": float(np.sqrt(np.nanmean(((own_re - true_re)[near]) ** 2))),
+        "own_sd_near": float(np.nanmedian(own_sd[near & complete])),
+        "own_z": robust_sd(z_own), "own_z_near": robust_sd(z_own[near]),
+        "own_zmed_near": float(np.nanmedian(z_own[near])),
+        "post_err": float(np.sqrt(np.nanmean((post_re - true_re) ** 2))),
+        "post_err_near": float(np.sqrt(np.nanmean(((post_re - true_re)[near]) ** 2))),
+        "post_sd_near": float(np.nanmedian(post_sd[near])),
+        "post_z": robust_sd(z_post), "post_z_near": robust_sd(z_post[near]),
+        "sum_pq": float(np.sum(p_i[used] * (1 - p_i[used]))), "n_near": int(near.sum()),
+        "z_params": {k: robust_sd(zp[:, j]) for j, k in enumerate(ms.parameter_names)},
+        **ideal}}
+
+
 class _KeepRecords:
     """Keeps a copy of the records the study pools (before the pooling changes them)."""
 
@@ -180,7 +317,7 @@ class _KeepRecords:
 
 
 def one_seed(seed: int, folder: Path, procedure: Path, n_apps: int, model_error: bool, oracle: bool = False,
-             strategy: str = "auto") -> dict:
+             strategy: str = "auto", diagnose: bool = False) -> dict:
     from modelgen.data import synthesize
     from modelgen.data.synth import read_truth
     from modelgen.uq.study import StudyOptions, _model_units, run_study
@@ -220,6 +357,9 @@ def one_seed(seed: int, folder: Path, procedure: Path, n_apps: int, model_error:
     extra = _oracle(ms, kept.records, truth["metadata"], seed, stable) if oracle else {}
     extra["by_distance"] = _by_distance(p_i, np.asarray(truth["set_power"], dtype=np.float64), used)
     extra["truth_measured"] = float(measured.mean())
+    if diagnose:
+        tp = np.column_stack([params[k] for k in ms.parameter_names])
+        extra.update(_diagnose(ms, kept.records, truth["metadata"], tp, true_re, np.where(used, p_i, np.nan), seed))
     return {**extra, "seed": seed, "n": n, "non_id": int(np.sum(~ok)), "used": int(used.sum()),
             "truth": float(stable.mean()), "dropped": float(np.mean(ms.nominal[ok & used] < 0)),
             "nominal": float(np.mean(ms.nominal[used] < 0)), "expected": float(ps["expected"]),
@@ -235,6 +375,37 @@ def one_seed(seed: int, folder: Path, procedure: Path, n_apps: int, model_error:
             "seconds": seconds}
 
 
+def fit_calibration(strategy: str, seeds: list, n_apps: int, ramp_start: float) -> None:
+    """``--fit-calibration``: the per-application standard errors of ``strategy`` on these
+    drags (:func:`modelgen.identify.calibration.calibrate`, ``n_apps`` applications per
+    seed, the law's truth without the model-error process), with the sensors' drifts off and
+    on: robust SD(z) / coverage of the 95 % intervals against the noise-free twin's fit (the
+    target: what the covariance claims to cover) and against the generator's parameters."""
+    from bench_fit_calibration import NO_DRIFT, OSTERMEYER
+
+    from modelgen import load_model
+    from modelgen.identify.calibration import Generator, calibrate
+    from modelgen.paths import models_dir
+
+    class Drags(Generator):
+        def procedure_text(self, noise_factor: float = 1.0) -> str:
+            return super().procedure_text(noise_factor) + f"[rig]\nramp_start_fraction = {ramp_start}\n"
+
+    law = load_model(MODEL).law
+    print("| strategy | sensor drifts | fits | robust SD(z) / coverage % against the target | against the truth "
+          "| median z against the truth | s |")
+    print("|---|---|---|---|---|---|---|")
+    for drift, noise in (("off", NO_DRIFT), ("on", {})):
+        t0 = time.perf_counter()
+        c = calibrate(law, strategy, Drags(f"drift {drift}", str(models_dir() / "ostermeyer.toml"), "drags",
+                                           OSTERMEYER, noise, False, n_apps), seeds)
+        cols = [" ".join(f"{k} {sd:.2f}/{100 * cv:.0f}" for k, sd, cv in zip(c.names, c.sd_z(a), c.coverage(a)))
+                for a in ("target", "truth")]
+        med = " ".join(f"{k} {np.nanmedian(z):+.2f}" for k, z in zip(c.names, c.z("truth").T))
+        print(f"| {strategy} | {drift} | {c.n}/{c.n_fits} | {cols[0]} | {cols[1]} | {med} | "
+              f"{time.perf_counter() - t0:.0f} |", flush=True)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="0-9")
@@ -243,20 +414,31 @@ def main() -> int:
     parser.add_argument("--model-error", choices=("on", "off"), default="on")
     parser.add_argument("--oracle", action="store_true", help="also pool with the generator's population as known")
     parser.add_argument("--strategy", choices=("auto", "output-error"), default="auto")
+    parser.add_argument("--sensor-drift", choices=("on", "off"), default="on",
+                        help="the COF and temperature sensors' drifts (the generator's defaults: on)")
+    parser.add_argument("--diagnose", action="store_true",
+                        help="per-application sharpness and error decomposition of max Re (module doc)")
+    parser.add_argument("--fit-calibration", type=int, default=0, metavar="N",
+                        help="instead: calibrate the per-application standard errors of --strategy on N drags "
+                             "per seed (auto: equation error), sensor drifts off and on")
     args = parser.parse_args()
+    if args.fit_calibration:
+        fit_calibration("equation-error" if args.strategy == "auto" else args.strategy, _seeds(args.seeds),
+                        args.fit_calibration, args.ramp_start)
+        return 0
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        procedure = _procedure_file(folder, args.ramp_start)
+        procedure = _procedure_file(folder, args.ramp_start, args.sensor_drift == "on")
         print(f"drags, {args.applications} applications, ramp-in from {args.ramp_start:g} of the set force, "
-              f"model-error process {args.model_error}, strategy {args.strategy}")
+              f"model-error process {args.model_error}, sensor drifts {args.sensor_drift}, strategy {args.strategy}")
         print("| seed | non-id | used | truth | dropped (former) | nominal, all | **P(stable) = mean P(stable|data)** "
               "| its sd (own / population) | 95 % interval | error from identified / borrowing (flipped) "
               "| borrowing: truth / mean P | study s |" + (" generator's population: P (sd) |" if args.oracle else ""))
         print("|---|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if args.oracle else ""))
         for seed in _seeds(args.seeds):
             r = one_seed(seed, folder, procedure, args.applications, args.model_error == "on", args.oracle,
-                         args.strategy)
+                         args.strategy, args.diagnose)
             rows.append(r)
             print(f"| {seed} | {r['non_id']} of {r['n']} | {r['used']} | {r['truth']:.3f} | {r['dropped']:.3f} | "
                   f"{r['nominal']:.3f} | **{r['expected']:.3f}** | {r['sd']:.3f} ({r['sd_within']:.3f} / "
@@ -264,6 +446,8 @@ def main() -> int:
                   f"{r['err_b']:+.3f} ({r['flips_b']}) | {r['truth_b']:.3f} / {r['expected_b']:.3f} | "
                   f"{r['seconds']:.1f} |" + (f" {r['oracle']:.3f} ({r['oracle_sd']:.3f}) |" if "oracle" in r else "")
                   + (f" pooling not available: {r['reason']}" if r.get("reason") else ""), flush=True)
+            if "diag" in r:
+                _print_diag(seed, r["diag"])
     groups = [_seeds(part) for part in args.seeds.split(",")]
     for group in groups if len(groups) > 1 else []:
         chosen = [r for r in rows if r["seed"] in group]
@@ -306,6 +490,33 @@ def _summarise(rows: list) -> None:
     if any("oracle" in r for r in rows):
         _print_oracle(rows, truth)
     _print_as_measured(rows)
+    _print_diag_summary(rows)
+
+
+def _print_diag(seed, d: dict) -> None:
+    print(f"  diag {seed}: max Re error RMS own {d['own_err']:.4f} / posterior {d['post_err']:.4f} 1/s; "
+          f"near the boundary (|true max Re| < 0.01, {d['n_near']}): own error {d['own_err_near']:.4f} "
+          f"(median stated sd {d['own_sd_near']:.4f}, robust SD(z) {d['own_z_near']:.2f}, median z "
+          f"{d['own_zmed_near']:+.2f}), posterior error "
+          f"{d['post_err_near']:.4f} (sd {d['post_sd_near']:.4f}, SD(z) {d['post_z_near']:.2f}); all: SD(z) own "
+          f"{d['own_z']:.2f} posterior {d['post_z']:.2f}; sum p(1-p) {d['sum_pq']:.2f}; own z per parameter "
+          + ", ".join(f"{k} {v:.2f}" for k, v in d["z_params"].items())
+          + f"; ideal (truth-centred estimates, these covariances, generator's population): sd {d['ideal_sd']:.4f}, "
+          f"error {d['ideal_err']:+.4f}", flush=True)
+
+
+def _print_diag_summary(rows: list) -> None:
+    rows = [r["diag"] for r in rows if "diag" in r]
+    if not rows:
+        return
+    med = {k: float(np.nanmedian([r[k] for r in rows])) for k in rows[0] if k != "z_params"}
+    e = np.array([r["ideal_err"] for r in rows])
+    print(f"diagnosis (medians over {len(rows)} seeds): max Re own error {med['own_err']:.4f}, posterior "
+          f"{med['post_err']:.4f}; near the boundary own {med['own_err_near']:.4f} (stated {med['own_sd_near']:.4f}, "
+          f"SD(z) {med['own_z_near']:.2f}), posterior {med['post_err_near']:.4f} (stated {med['post_sd_near']:.4f}, "
+          f"SD(z) {med['post_z_near']:.2f}); sum p(1-p) {med['sum_pq']:.2f}; ideal sd {med['ideal_sd']:.4f} "
+          f"(its error within 0.02 in {int(np.sum(np.abs(e) <= 0.02))} of {e.size}, RMS z "
+          f"{np.sqrt(np.mean((e / np.array([r['ideal_sd'] for r in rows])) ** 2)):.2f})")
 
 
 def _print_as_measured(rows: list) -> None:
