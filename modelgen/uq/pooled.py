@@ -261,7 +261,7 @@ def _flag_off_scale(records: list, enter: np.ndarray) -> None:
     for rec, e in zip(records, enter):
         if _enters(rec) and not e and (rec.covariance is not None or rec.likelihood is not None):
             rec.reason = (f"{rec.reason}; " if rec.reason else "") + (
-                f"not pooled: its estimate lies more than {OFF_SCALE:g} times the procedure's median off scale")
+                f"not pooled: its estimate is off the procedure's scale (more than {OFF_SCALE:g} times the median)")
 
 
 def pool_records(records: list, names: tuple, library=None, population=None) -> dict:
