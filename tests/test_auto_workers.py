@@ -23,9 +23,9 @@ def test_the_cpus_other_programs_keep_busy_exclude_this_process():
         assert executor.others_busy(start) is None
         return
     assert executor.others_busy(executor._cpu_sample()) is None       # a window under 0.1 s
-    t = time.monotonic()
-    while time.monotonic() - t < 0.3:                    # this process busy: not counted
-        pass
+    t = time.process_time()
+    while time.process_time() - t < 0.3:                 # this process busy: not counted
+        pass                                             # (its own CPU time, whatever the load)
     busy = executor.others_busy(start)
     own = executor._cpu_sample()[2] - start[2]
     assert own > 0.2                                     # the loop above, in this process's counter
