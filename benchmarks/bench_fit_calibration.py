@@ -4,10 +4,13 @@ For every shipped law and strategy (algebraic least squares, output error, equat
 error, the joint fit of shared parameters) and generators that break the law's convenient
 assumptions, fit every application of ``--seeds`` independently generated procedures and
 print, per parameter: the median |relative error| against the generator's truth, the
-robust SD of ``z = (estimate − target)/se`` and the share of 95 % intervals covering the
-target (``target``: the same fit on the procedure's noise-free twin, see
-:mod:`modelgen.identify.calibration`), and the same two against the generator's own
-parameters (``truth``). Bars: robust SD(z) in [0.8, 1.25], coverage in [0.90, 0.98].
+robust SD of ``z = (estimate − target)/se`` and the share of the fits' reported 95 % intervals
+(``lo_<p>``, ``hi_<p>``: :mod:`modelgen.identify.intervals`, equation error's profile /
+Fieller interval) covering the target (``target``: the same fit on the procedure's
+noise-free twin, see :mod:`modelgen.identify.calibration`), and the same two against the
+generator's own parameters (``truth``). Bars: robust SD(z) in [0.8, 1.25], coverage in
+[0.90, 0.98]. A last table gives the coverage of the symmetric ``estimate ± 1.96 se`` beside
+it.
 
 For the ``default`` generator a second table compares with the *truth as measured*: each
 application's effective law, the generator's parameters with the application's mean patch
@@ -201,6 +204,20 @@ def print_slow(cells, basis: int) -> None:
         print(f"| {c.law} | {c.strategy} | {c.generator} | {cols[0]} | {cols[1]} | {verdict(sd, cov)} |", flush=True)
 
 
+def print_symmetric(cells) -> None:
+    """The coverage of the reported intervals beside that of ``estimate ± 1.96 se``."""
+    print("\nCoverage % of the reported 95 % intervals (`lo_<p>`, `hi_<p>`) against that of estimate ± 1.96 se, "
+          "target / truth:\n")
+    print("| law | strategy | generator | reported intervals | estimate ± 1.96 se |")
+    print("|---|---|---|---|---|")
+    for c in cells:
+        cols = []
+        for symmetric in (False, True):
+            t, g = c.coverage(symmetric=symmetric), c.coverage("truth", symmetric=symmetric)
+            cols.append(" ".join(f"{n} {100 * a:.0f}/{100 * b:.0f}" for n, a, b in zip(c.names, t, g)))
+        print(f"| {c.law} | {c.strategy} | {c.generator} | {cols[0]} | {cols[1]} |", flush=True)
+
+
 def print_flagged(cells) -> None:
     """The parameters that applications not ok still report (partial pooling keeps them)."""
     print("\nParameters still reported by applications that are not `ok` (z against the truth, pooled "
@@ -233,7 +250,7 @@ def main():
     print("| law | strategy | generator | ok/fitted of procedures (targets) | median abs rel. error (truth) | "
           "robust SD(z) / coverage % (target) | robust SD(z) / coverage % (truth) | bars | time |")
     print("|---|---|---|---|---|---|---|---|---|")
-    cells = []
+    cells, shared = [], []
     for cell in only:
         if cell == "shared":
             continue
@@ -257,10 +274,12 @@ def main():
             t0 = time.perf_counter()
             c = calibrate_shared(law, g, seeds)
             print_cell(c, time.perf_counter() - t0)
+            shared.append(c)
     print_measured(cells)
     print_within(cells)
     print_slow(cells, args.slow_basis)
     print_flagged(cells)
+    print_symmetric(cells + shared)
 
 
 if __name__ == "__main__":

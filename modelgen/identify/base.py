@@ -410,7 +410,11 @@ class ApplicationFit:
     downsampled, or None; likelihood: the estimator's Gaussian likelihood in the space
     where it is linear (equation error: ``{"space": "coefficients", "estimate" (K,),
     "covariance" (K, K)}`` of the rates' library coefficients, kept for non-identifiable
-    applications too) or None — what partial pooling (:mod:`.population`) combines.
+    applications too) or None — what partial pooling (:mod:`.population`) combines;
+    intervals: parameter -> (lo, hi), its 95 % interval (:mod:`.intervals`: equation error's
+    profile of the coefficients' likelihood, Fieller's interval for a ratio; the least-squares
+    strategies' on the scale they fit), NaN when the parameter is not determined,
+    ``(-inf, inf)`` when the interval is unbounded.
     """
 
     application: int
@@ -426,6 +430,7 @@ class ApplicationFit:
     covariance: np.ndarray | None = field(default=None, repr=False)
     _refitter: object = field(default=None, repr=False)
     likelihood: dict | None = field(default=None, repr=False)
+    intervals: dict = field(default_factory=dict)
 
     def corners(self) -> np.ndarray:
         """The paper's envelope shifts (2**d, d): every combination of band ends."""
@@ -478,6 +483,7 @@ class Estimator:
         self.diagnostics_ = self.signals_.reader
         self._refitter = None
         self.likelihood_ = None
+        self.intervals_ = None
         if getattr(application, "status", "ok") != "ok":
             self.reason_ = getattr(application, "reason", "") or "failed in reading"
             self.strategy_ = ""
@@ -517,7 +523,15 @@ class Estimator:
         return ApplicationFit(self.signals_.id, self.law.name, self.status_, self.reason_, dict(self.params_),
                               dict(self.diagnostics_), dict(self.bands_), dict(self.coefficient_stats_),
                               self.trace_, self.strategy_, self.covariance_, self._refitter,
-                              getattr(self, "likelihood_", None))
+                              getattr(self, "likelihood_", None), self.intervals())
+
+    def intervals(self) -> dict:
+        """The 95 % interval (lo, hi) of every parameter (:mod:`.intervals`): the strategy's
+        own (equation error: the profile in coefficient space), else from the covariance."""
+        from .intervals import finalise, from_estimator
+
+        own = getattr(self, "intervals_", None)
+        return finalise(self.params_, own if own is not None else from_estimator(self))
 
 
 def flag_bounds(est: Estimator) -> None:

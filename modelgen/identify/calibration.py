@@ -182,6 +182,9 @@ class Cell:
     #: ``slow_basis``: the standard errors with the residual's slow structure as an error
     #: (:func:`slow_misfit_covariance`), (n, k)
     se_slow: np.ndarray | None = None
+    #: the fits' reported 95 % intervals (``ApplicationFit.intervals``, :mod:`.intervals`), (n, k)
+    lo: np.ndarray | None = None
+    hi: np.ndarray | None = None
 
     def reference(self, against: str = "target") -> np.ndarray:
         if against == "measured":
@@ -211,13 +214,20 @@ class Cell:
     def sd_z(self, against: str = "target", slow: bool = False) -> np.ndarray:
         return np.array([robust_sd(col) for col in self.z(against, slow).T])
 
-    def coverage(self, against: str = "target", slow: bool = False) -> np.ndarray:
+    def coverage(self, against: str = "target", slow: bool = False, symmetric: bool = False) -> np.ndarray:
         """Share of 95 % intervals covering, over the applications whose z is finite (a
-        missing target is no miss: :meth:`n_finite` says how many there are)."""
+        missing target is no miss: :meth:`n_finite` says how many there are): the fits'
+        reported intervals (:attr:`lo`, :attr:`hi`; a NaN interval is a miss), or
+        ``estimate ± 1.96 se`` (``symmetric``, ``slow``, or a cell without intervals)."""
         z = self.z(against, slow)
         finite = np.isfinite(z)
         with np.errstate(invalid="ignore"):
-            return np.sum((np.abs(z) <= 1.959964) & finite, axis=0) / np.sum(finite, axis=0)
+            if symmetric or slow or self.lo is None:
+                inside = np.abs(z) <= 1.959964
+            else:
+                ref = self.reference(against)
+                inside = (self.lo <= ref) & (ref <= self.hi)
+            return np.sum(inside & finite, axis=0) / np.sum(finite, axis=0)
 
     def n_finite(self, against: str = "target") -> int:
         """Applications whose z is finite for every parameter."""
@@ -338,10 +348,10 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
     return Cell(law.name, strategy, generator.name, names, arrays["estimate"], arrays["se"], arrays["truth"],
                 arrays["target"], n_fits, len(seeds), np.array(flagged, dtype=np.float64), arrays["measured"],
                 arrays["levels"], {k: np.array(v, dtype=np.float64).reshape(-1, len(names)) for k, v in gaps.items()},
-                arrays["se_slow"] if slow_basis else None)
+                arrays["se_slow"] if slow_basis else None, arrays["lo"], arrays["hi"])
 
 
-_ROWS = ("estimate", "se", "truth", "target", "measured", "levels", "se_slow")
+_ROWS = ("estimate", "se", "truth", "target", "measured", "levels", "se_slow", "lo", "hi")
 
 
 def _append(rows: dict, gaps: dict, row: dict, gap: dict) -> None:
@@ -364,7 +374,9 @@ def _application_row(est, law, strategy, names, context, i, still, slow_basis, v
     truth = {n: float(np.asarray(v)[i]) for n, v in noisy.params.items()}
     se = _se(est, names)
     measured = _measured_row(effective, law.name, truth, levels, i, noisy, names)
+    limits = est.intervals()
     row = {"estimate": [est.params_[n] for n in names], "se": se, "truth": [truth[n] for n in names],
+           "lo": [limits[n][0] for n in names], "hi": [limits[n][1] for n in names],
            "target": target, "measured": measured,
            "levels": [levels[k][i] for k in ("m", "d", "c", "m_within")] if levels else [np.nan] * 4,
            "se_slow": _slow_se(est, names, slow_basis) if slow_basis else nan}
@@ -487,7 +499,7 @@ def calibrate_shared(law, generator: Generator, seeds, progress=None) -> Cell:
 
     law = prepare(law)
     names = tuple(law.shared)
-    rows = {"estimate": [], "se": [], "truth": [], "target": []}
+    rows = {"estimate": [], "se": [], "truth": [], "target": [], "lo": [], "hi": []}
     seeds = list(seeds)
     n_fits = 0
     for seed in seeds:
@@ -501,13 +513,15 @@ def calibrate_shared(law, generator: Generator, seeds, progress=None) -> Cell:
             continue
         rows["estimate"].append([joint[0].params[n] for n in names])
         rows["se"].append([joint[0].diagnostics[f"se_shared_{n}"] for n in names])
+        rows["lo"].append([joint[0].intervals[n][0] for n in names])
+        rows["hi"].append([joint[0].intervals[n][1] for n in names])
         rows["truth"].append([float(np.median(np.asarray(noisy.params[n]))) for n in names])
         rows["target"].append([ref[0].params[n] if ref else np.nan for n in names])
         if progress:
             progress(seed)
     arrays = {k: np.array(v, dtype=np.float64).reshape(-1, len(names)) for k, v in rows.items()}
     return Cell(law.name, "shared (joint output error)", generator.name, names, arrays["estimate"], arrays["se"],
-                arrays["truth"], arrays["target"], n_fits, len(seeds))
+                arrays["truth"], arrays["target"], n_fits, len(seeds), lo=arrays["lo"], hi=arrays["hi"])
 
 
 def with_shared(law, names) -> object:

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import bands as _bands
+from . import intervals as _intervals
 from . import library as _library
 from . import tvr as _tvr
 from .base import Estimator, _weights, downsample
@@ -420,6 +421,8 @@ class EquationError(Estimator):
                 self.diagnostics_[f"correction_se_factor_{name}"] = float(e / e0)
         self.likelihood_ = _coefficient_likelihood(corrected, coefficient_cov)
         raw = lib.to_parameters(corrected)
+        limits = _intervals.coefficient_intervals(lib, corrected, coefficient_cov, raw, errors)
+        self.intervals_ = _intervals.as_dict(lib, limits)
         shifts = self._record_biases(p_first, p_smoothed, raw, errors, fitted_values is not values)
         blocked, reasons = self._identifiability(raw, errors, flagged, unexplained)
         raw[blocked] = np.nan
@@ -427,6 +430,7 @@ class EquationError(Estimator):
         inputs = np.array([values[name] for name in law.inputs])
         blocked, reasons = self._relaxation(raw, inputs, blocked, reasons)
         blocked, reasons = self._smoothing_residual(signals, values, observed, raw, blocked, reasons)
+        self.diagnostics_.update(_intervals.unbounded_flags(lib, limits, raw))
         self.params_ = dict(zip(lib.parameters, raw.tolist()))
         self.status_ = "non-identifiable" if blocked else "ok"
         self.reason_ = "; ".join(reasons)

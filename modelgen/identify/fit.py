@@ -480,12 +480,16 @@ def parameter_rows(fits: list[ApplicationFit]) -> list[dict]:
         if f.covariance is not None:
             for name, var in zip(f.params, np.diag(np.asarray(f.covariance))):
                 row[f"se_{name}"] = float(np.sqrt(var)) if var >= 0 else float("nan")
+        for name, (lo, hi) in f.intervals.items():
+            row[f"lo_{name}"], row[f"hi_{name}"] = lo, hi
         row.update({"mu_mean": f.coulomb.get("mu_mean", np.nan), "mu_min": f.coulomb.get("mu_min", np.nan),
                     "mu_max": f.coulomb.get("mu_max", np.nan)})
         for name in bands:
             lo, hi = f.bands.get(name, (np.nan, np.nan))
             row[f"{name}_bias_min"], row[f"{name}_bias_max"] = lo, hi
         row["at_bound"] = f.diagnostics.get("at_bound", "")
+        row["unbounded"] = f.diagnostics.get("unbounded", "")
+        row["unbounded_reason"] = f.diagnostics.get("unbounded_reason", "")
         for k in ("condition_number", *rmse, "n_samples", "rate_hz", "n_missing"):
             row[k] = f.diagnostics.get(k, np.nan)
         for k in READER_COLUMNS:
