@@ -168,17 +168,44 @@ def test_equation_error_intervals_are_fieller_intervals_of_the_coefficients():
         assert row["unbounded"] == ""
 
 
-def test_output_error_intervals_are_symmetric_in_the_logarithm_of_a_signed_parameter():
-    """A signed parameter is fitted as ln|p|: its interval is p exp(±1.96 se/|p|) (geometric
-    about p), an unsigned one p ± 1.96 se; a shared one from its joint standard error."""
+def test_least_squares_intervals_come_from_the_covariance_and_the_joint_standard_error():
+    """Output error / algebraic least squares: p ± 1.96 se; a shared parameter from its
+    joint standard error (not the per-application covariance); a fixed one (p, p); one not
+    determined NaN."""
     from types import SimpleNamespace
 
-    law = SimpleNamespace(params=("a", "b", "s"), fixed=(), shared=("s",))
-    transform = SimpleNamespace(names=("a", "b", "s"), signs=np.array([1.0, 0.0, -1.0]),
-                                linear=np.zeros(3, dtype=bool))
-    est = SimpleNamespace(law=law, transform_=transform, covariance_=np.diag([0.04, 0.09, 1.0]),
-                          params_={"a": 2.0, "b": -1.0, "s": -5.0}, diagnostics_={"se_shared_s": 0.5})
+    law = SimpleNamespace(params=("a", "b", "s", "f"), fixed=("f",), shared=("s",))
+    est = SimpleNamespace(law=law, covariance_=np.diag([0.04, 0.09, 1.0, 0.0]),
+                          params_={"a": 2.0, "b": np.nan, "s": -5.0, "f": 1.0}, diagnostics_={"se_shared_s": 0.5})
     iv = from_estimator(est)
-    assert iv["a"] == pytest.approx((2.0 * np.exp(-Z95 * 0.1), 2.0 * np.exp(Z95 * 0.1)))
-    assert iv["b"] == pytest.approx((-1.0 - Z95 * 0.3, -1.0 + Z95 * 0.3))
-    assert iv["s"] == pytest.approx((-5.0 * np.exp(Z95 * 0.1), -5.0 * np.exp(-Z95 * 0.1)))
+    assert iv["a"] == pytest.approx((2.0 - Z95 * 0.2, 2.0 + Z95 * 0.2))
+    assert np.all(np.isnan(iv["b"]))
+    assert iv["s"] == pytest.approx((-5.0 - Z95 * 0.5, -5.0 + Z95 * 0.5))
+    assert iv["f"] == (1.0, 1.0)
+
+
+def test_a_declared_law_whose_parameter_is_not_a_ratio_gets_its_profile_from_its_own_coefficients():
+    """Any library map: p = c_0_0 c_0_1 / c_0_3 uses the numerical profile on the three
+    coefficients it depends on (an unrelated coefficient without a finite variance does not
+    matter); q = c_0_0 / c_0_3 the closed form; the two agree with form_interval on the
+    restricted coefficients."""
+    from modelgen.identify.intervals import coefficient_intervals, parameter_forms
+    from modelgen.identify.library import Library, RateTerms
+
+    rate = RateTerms("x", ((1, 0), (0, 1), (1, 1), (0, 0)), ("", "", "", ""))
+    lib = Library("test", ("x", "u"), ("x",), (rate,), ("p", "q"),
+                  {"p": "c_0_0*c_0_1/c_0_3", "q": "c_0_0/c_0_3"})
+    c = np.array([2.0, 1.5, 7.0, 1.0])
+    C = np.diag([0.01, 0.01, np.inf, 0.04])
+    C[0, 3] = C[3, 0] = 0.01
+    values = np.array([3.0, 2.0])
+    out = coefficient_intervals(lib, [c], C, values, np.array([0.7, 0.4]))
+    p_form, q_form = parameter_forms(lib)
+    assert not p_form.affine and q_form.affine
+    used = [0, 1, 3]
+    sub = C[np.ix_(used, used)]
+    assert tuple(out[0]) == pytest.approx(form_interval(p_form, c[used], sub, 3.0, 0.7))
+    assert tuple(out[1]) == pytest.approx(ratio_interval(2.0, 1.0, 0.01, 0.01, 0.04))
+    assert out[0, 0] < 3.0 < out[0, 1] and out[1, 0] < 2.0 < out[1, 1]
+    # the denominator's standard error is 20 %: the upper arm is the longer one for both
+    assert out[0, 1] - 3.0 > 3.0 - out[0, 0] and out[1, 1] - 2.0 > 2.0 - out[1, 0]

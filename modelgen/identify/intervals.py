@@ -21,18 +21,17 @@ estimates with Gaussian error. Each strategy's interval is built where that hold
   denominator gives ``estimate ± 1.96 se`` again. Otherwise (a product of coefficients, a
   root) the minimum distance to the curved constraint is found by iterated linearisation
   (:func:`profile_distance`) and the ends by bisection. Where the set is unbounded (the
-  denominator not significantly different from zero) the parameter is **not determined**:
-  its interval is ``(−inf, inf)`` and the equation-error fit flags it with the reason
-  (:func:`unbounded_reason`), never a finite interval.
-* **output error and algebraic least squares** estimate ``θ = ln|p|`` for a parameter
-  whose law file declares a sign (the Gauss–Newton linearisation is made there) and ``p``
-  itself otherwise: the interval is ``θ̂ ± 1.96 se(θ)`` mapped back,
-  ``p · exp(±1.96 se/|p|)`` (asymmetric), respectively ``p ± 1.96 se``
-  (:func:`from_estimator`); a shared parameter's from its joint standard error
-  ``se_shared_<p>``.
+  denominator not significantly different from zero) the parameter is **not determined**
+  at 95 %: its interval is ``(−inf, inf)``, never a finite one, and the equation-error fit
+  names it and the reason in its diagnostics ``unbounded`` / ``unbounded_reason``
+  (:func:`unbounded_flags`; the estimate and its standard error stay as they are).
+* **output error and algebraic least squares**: ``p ± 1.96 se`` from the covariance they
+  report (:func:`from_estimator`; a shared parameter's from its joint standard error
+  ``se_shared_<p>``). The interval symmetric in ``ln|p|``, where a signed parameter is fitted,
+  was measured on the calibration table and is not better (docs/identification.md).
 
 A parameter that is not determined (NaN) has a NaN interval, an unbounded one
-``(−inf, inf)``.
+``(−inf, inf)``, a fixed one ``(p, p)``.
 """
 
 from __future__ import annotations
@@ -68,6 +67,9 @@ class Form:
     den_grad: object = None
     #: the denominator in the coefficient symbols (for the reason when it is not significant)
     denominator: str = "1"
+    #: a form that is not affine: the indices of the coefficients it depends on (its
+    #: callables take those, in this order)
+    support: tuple = ()
 
     def h(self, c: np.ndarray, theta: float) -> float:
         """``N(c) − θ D(c)``."""
@@ -131,10 +133,12 @@ def _form(expr, symbols) -> Form:
     a, b = _affine(num, symbols), _affine(den, symbols)
     if a is not None and b is not None:
         return Form(True, a[0], a[1], b[0], b[1], denominator=str(den))
-    grad = [sympy.lambdify(symbols, [sympy.diff(e, s) for s in symbols], modules="numpy") for e in (num, den)]
-    return Form(False, num=sympy.lambdify(symbols, num, modules="numpy"),
-                den=sympy.lambdify(symbols, den, modules="numpy"), num_grad=grad[0], den_grad=grad[1],
-                denominator=str(den))
+    support = tuple(i for i, s in enumerate(symbols) if s in expr.free_symbols)
+    used = [symbols[i] for i in support]
+    grad = [sympy.lambdify(used, [sympy.diff(e, s) for s in used], modules="numpy") for e in (num, den)]
+    return Form(False, num=sympy.lambdify(used, num, modules="numpy"),
+                den=sympy.lambdify(used, den, modules="numpy"), num_grad=grad[0], den_grad=grad[1],
+                denominator=str(den), support=support)
 
 
 def ratio_interval(N: float, D: float, vnn: float, vnd: float, vdd: float, q: float = Q95) -> tuple[float, float]:
@@ -215,7 +219,8 @@ def form_interval(form: Form, c_hat: np.ndarray, cov: np.ndarray, theta_hat: flo
                   q: float = Q95, numeric: bool = False) -> tuple[float, float]:
     """The profile interval of one parameter (value ``theta_hat``, delta-method ``se``):
     Fieller's closed form for an affine form, else the numerical profile (``numeric``: the
-    numerical profile in any case, to check the two against each other)."""
+    numerical profile in any case, to check the two against each other). ``c_hat``, ``cov``:
+    the coefficients the form depends on (its ``support``, or those of its ``n``, ``d``)."""
     if form.affine and not numeric:
         N = form.n0 + form.n @ c_hat
         D = form.den_value(c_hat)
@@ -250,9 +255,9 @@ def coefficient_intervals(library, coefs: list, cov: np.ndarray, values: np.ndar
 
 
 def _support(form: Form, size: int) -> np.ndarray:
-    """The coefficients a form depends on (all of them for a form that is not affine)."""
+    """The indices of the coefficients a form depends on."""
     if not form.affine:
-        return np.arange(size)
+        return np.array(form.support, dtype=np.int64)
     return np.flatnonzero((form.n != 0) | (form.d != 0))
 
 
@@ -285,31 +290,26 @@ def _denominator_words(library, text: str) -> str:
 
 
 def from_estimator(est, q: float = Q95) -> dict:
-    """Intervals (name -> (lo, hi)) of a least-squares estimator from its covariance: on the
-    scale the fit linearised (``ln|p|`` for a signed parameter of its transform, else ``p``);
-    a shared parameter from ``se_shared_<p>``. Empty without a covariance."""
+    """Intervals (name -> (lo, hi)) of a least-squares estimator from its covariance,
+    ``p ± 1.96 se`` (a shared parameter's from ``se_shared_<p>``; a fixed one ``(p, p)``).
+    Empty without a covariance. (The interval symmetric in ``ln|p|``, the scale a signed
+    parameter is fitted on, was measured and is not better: docs/identification.md.)"""
     cov = getattr(est, "covariance_", None)
     if cov is None:
         return {}
     law, diag = est.law, est.diagnostics_
     se = np.sqrt(np.abs(np.diag(np.asarray(cov, dtype=np.float64))))
-    transform = getattr(est, "transform_", None)
-    signed = {}
-    if transform is not None:
-        signed = {n: s != 0 and not lin for n, s, lin in zip(transform.names, transform.signs, transform.linear)}
     z = np.sqrt(q)
     out = {}
     for i, name in enumerate(law.params):
         value = float(est.params_.get(name, np.nan))
         e = float(diag.get(f"se_shared_{name}", se[i]))
-        if name in law.fixed or not (np.isfinite(value) and np.isfinite(e)):
-            out[name] = (np.nan, np.nan) if name not in law.fixed else (value, value)
-            continue
-        if signed.get(name) and value != 0:
-            a, b = value * np.exp(-z * e / abs(value)), value * np.exp(z * e / abs(value))
-            out[name] = (float(min(a, b)), float(max(a, b)))
-        else:
+        if name in law.fixed:
+            out[name] = (value, value)
+        elif np.isfinite(value) and np.isfinite(e):
             out[name] = (value - z * e, value + z * e)
+        else:
+            out[name] = (np.nan, np.nan)
     return out
 
 
