@@ -59,9 +59,9 @@ def command(data, profile, model, out, columns, jobs, refine, strategy, discover
             discover_consistency, alpha_mu, alpha_T, set_values, contact, max_gap, force_offset, quiet):
     """Fit the friction law of MODEL to each application; write OUT/parameters.csv.
 
-    One row per application: the strategy, the law parameters (tribometer units) and
-    their standard errors, the smoothed COF mean/min/max, the bias bands, diagnostics, a
-    status (ok, non-identifiable, failed) and the reason, and the reader's decisions
+    One row per application: the strategy, the law parameters (tribometer units), their
+    standard errors and 95 % intervals (lo_, hi_), the smoothed COF mean/min/max, the bias
+    bands, diagnostics, a status (ok, non-identifiable, failed) and the reason, and the reader's decisions
     (samples trimmed outside the loaded phase, bridged, force offset). Applications the
     reader rejected are kept with their reason. When every application failed,
     parameters.csv is still written and the command exits with status 2 and one line.
