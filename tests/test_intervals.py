@@ -209,3 +209,34 @@ def test_a_declared_law_whose_parameter_is_not_a_ratio_gets_its_profile_from_its
     assert out[0, 0] < 3.0 < out[0, 1] and out[1, 0] < 2.0 < out[1, 1]
     # the denominator's standard error is 20 %: the upper arm is the longer one for both
     assert out[0, 1] - 3.0 > 3.0 - out[0, 0] and out[1, 1] - 2.0 > 2.0 - out[1, 0]
+
+
+def test_a_parameter_whose_interval_is_unbounded_is_not_determined():
+    """Temperature noise x10 on the loud generator's applications: the coefficient that beta
+    and gamma (or epsilon and T0) are divided by falls within 1.96 standard errors of 0.
+    Such a parameter was reported ``ok`` with a finite standard error beside an interval of
+    (-inf, inf); it is now not determined (NaN, the fit non-identifiable, the sentence in its
+    reason), and its interval stays (-inf, inf)."""
+    import copy
+
+    from modelgen import load_model
+    from modelgen.identify.base import prepare
+    from modelgen.identify.equation_error import EquationError
+
+    law = prepare(load_model("hoffmann_ostermeyer").law)
+    hits = 0
+    for app in _loud_ostermeyer_applications(1000)[:4]:
+        noisy = copy.copy(app)
+        temperature = np.asarray(app.temperature, dtype=float)
+        noisy.temperature = temperature + np.random.default_rng(0).normal(0.0, 10.0, temperature.size)
+        est = EquationError(law).fit(noisy)
+        names = [n for n in est.diagnostics_.get("unbounded", "").split(", ") if n]
+        fit = est.result()
+        for name in names:
+            hits += 1
+            assert np.isnan(est.params_[name]), name
+            assert fit.intervals[name] == (-np.inf, np.inf)
+        if names:
+            assert est.status_ == "non-identifiable"
+            assert "not determined at 95 % by the data, the interval is unbounded" in est.reason_
+    assert hits >= 4

@@ -425,12 +425,12 @@ class EquationError(Estimator):
         self.intervals_ = _intervals.as_dict(lib, limits)
         shifts = self._record_biases(p_first, p_smoothed, raw, errors, fitted_values is not values)
         blocked, reasons = self._identifiability(raw, errors, flagged, unexplained)
+        blocked, reasons = self._unbounded(raw, limits, blocked, reasons)
         raw[blocked] = np.nan
         blocked, reasons = self._bias_checks(raw, shifts, blocked, reasons)
         inputs = np.array([values[name] for name in law.inputs])
         blocked, reasons = self._relaxation(raw, inputs, blocked, reasons)
         blocked, reasons = self._smoothing_residual(signals, values, observed, raw, blocked, reasons)
-        self.diagnostics_.update(_intervals.unbounded_flags(lib, limits, raw))
         self.params_ = dict(zip(lib.parameters, raw.tolist()))
         self.status_ = "non-identifiable" if blocked else "ok"
         self.reason_ = "; ".join(reasons)
@@ -500,6 +500,20 @@ class EquationError(Estimator):
         degenerate, flat, vague = _unidentified(lib, rel, flagged, unexplained, opts.max_rel_se)
         parts = _identifiability_sentences(lib, opts, degenerate, flat, vague, flagged, unexplained)
         return sorted(degenerate + flat + vague), parts
+
+    def _unbounded(self, raw, limits, blocked, reasons):
+        """The parameters whose 95 % interval is unbounded (what they are divided by is within
+        1.96 standard errors of 0) are not determined by the data, whatever their standard
+        error says: they join ``blocked`` (borrowed from the procedure's population where it
+        pools) with the sentence, and are named in the diagnostics ``unbounded`` /
+        ``unbounded_reason``."""
+        flags = _intervals.unbounded_flags(self.law.library, limits, raw)
+        self.diagnostics_.update(flags)
+        if not flags:
+            return blocked, reasons
+        names = self.law.library.parameters
+        hit = {names.index(n) for n in flags["unbounded"].split(", ")}
+        return sorted(set(blocked) | hit), [*reasons, flags["unbounded_reason"]]
 
     def _relative_errors(self, raw, errors):
         """Each parameter's standard error relative to its value, recorded as ``rel_se_<p>``

@@ -24,7 +24,8 @@ estimates with Gaussian error. Each strategy's interval is built where that hold
   denominator not significantly different from zero) the parameter is **not determined**
   at 95 %: its interval is ``(−inf, inf)``, never a finite one, and the equation-error fit
   names it and the reason in its diagnostics ``unbounded`` / ``unbounded_reason``
-  (:func:`unbounded_flags`; the estimate and its standard error stay as they are).
+  (:func:`unbounded_flags`) and reports it as not determined (``non-identifiable``; where the
+  study pools, the application borrows it from the procedure's population).
 * **output error and algebraic least squares**: ``p ± 1.96 se`` from the covariance they
   report (:func:`from_estimator`; a shared parameter's from its joint standard error
   ``se_shared_<p>``). The interval symmetric in ``ln|p|``, where a signed parameter is fitted,
@@ -328,9 +329,9 @@ def finalise(params: dict, intervals: dict | None) -> dict:
 def unbounded_flags(library, intervals: np.ndarray, raw: np.ndarray) -> dict:
     """Equation error's hook: the reported parameters (finite in ``raw``) whose interval (row
     of ``intervals``, (n_params, 2)) is unbounded, as diagnostics: ``unbounded`` (their names,
-    comma-separated) and ``unbounded_reason`` (:func:`unbounded_reason`); empty when none. The
-    estimate stays as it is (its standard error is finite and reported); the flag says that
-    the data do not bound it at 95 %."""
+    comma-separated) and ``unbounded_reason`` (:func:`unbounded_reason`); empty when none.
+    The data do not bound such a parameter at 95 % even where its standard error is finite:
+    the fit reports it as not determined."""
     names = library.parameters
     hit = [names[i] for i in range(len(names)) if np.isfinite(raw[i])
            and np.isinf(intervals[i, 0]) and np.isinf(intervals[i, 1])]
