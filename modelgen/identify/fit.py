@@ -473,34 +473,34 @@ UNDEFINED_COLUMNS = ("n_undefined", "undefined_s", "undefined", "n_at_rest")
 
 def parameter_rows(fits: list[ApplicationFit]) -> list[dict]:
     """Flat table rows (one per application) for ``parameters.csv``."""
-    rows = []
     bands = list(dict.fromkeys(k for f in fits for k in f.bands))
     rmse = list(dict.fromkeys(k for f in fits for k in f.diagnostics
                               if k.startswith(("rmse_sim_", "r2_", "se_shared_", adequacy.PREFIX))))
     # samples left out where the law's output is not defined (a hold): columns when any fit has them
     rmse += [k for k in UNDEFINED_COLUMNS if any(k in f.diagnostics for f in fits)]
-    for f in fits:
-        row = {"application": f.application, "law": f.law, "status": f.status, "strategy": f.strategy,
-               "reason": f.reason}
-        row.update(f.params)
-        if f.covariance is not None:
-            for name, var in zip(f.params, np.diag(np.asarray(f.covariance))):
-                row[f"se_{name}"] = float(np.sqrt(var)) if var >= 0 else float("nan")
-        for name, (lo, hi) in f.intervals.items():
-            row[f"lo_{name}"], row[f"hi_{name}"] = lo, hi
-        row.update({"mu_mean": f.coulomb.get("mu_mean", np.nan), "mu_min": f.coulomb.get("mu_min", np.nan),
-                    "mu_max": f.coulomb.get("mu_max", np.nan)})
-        for name in bands:
-            lo, hi = f.bands.get(name, (np.nan, np.nan))
-            row[f"{name}_bias_min"], row[f"{name}_bias_max"] = lo, hi
-        row["at_bound"] = f.diagnostics.get("at_bound", "")
-        row["unbounded"] = f.diagnostics.get("unbounded", "")
-        row["unbounded_reason"] = f.diagnostics.get("unbounded_reason", "")
-        for k in ("condition_number", *rmse, "n_samples", "rate_hz", "n_missing"):
-            row[k] = f.diagnostics.get(k, np.nan)
-        for k in READER_COLUMNS:
-            row[k] = f.diagnostics.get(k)
-        rows.append(row)
+    rows = [_parameter_row(f, bands, rmse) for f in fits]
     names = list(dict.fromkeys(k for r in rows for k in r))
     return [{k: r.get(k, np.nan) for k in names} for r in rows]
+
+
+def _parameter_row(f: ApplicationFit, bands: list[str], columns: list[str]) -> dict:
+    """One application's row of ``parameters.csv``: estimates, standard errors, intervals,
+    the smoothed COF, the bands' bias, flags, ``columns`` of the diagnostics, the reader's."""
+    row = {"application": f.application, "law": f.law, "status": f.status, "strategy": f.strategy,
+           "reason": f.reason}
+    row.update(f.params)
+    if f.covariance is not None:
+        for name, var in zip(f.params, np.diag(np.asarray(f.covariance))):
+            row[f"se_{name}"] = float(np.sqrt(var)) if var >= 0 else float("nan")
+    for name, (lo, hi) in f.intervals.items():
+        row[f"lo_{name}"], row[f"hi_{name}"] = lo, hi
+    row.update({k: f.coulomb.get(k, np.nan) for k in ("mu_mean", "mu_min", "mu_max")})
+    for name in bands:
+        lo, hi = f.bands.get(name, (np.nan, np.nan))
+        row[f"{name}_bias_min"], row[f"{name}_bias_max"] = lo, hi
+    row.update({k: f.diagnostics.get(k, "") for k in ("at_bound", "unbounded", "unbounded_reason")})
+    for k in ("condition_number", *columns, "n_samples", "rate_hz", "n_missing"):
+        row[k] = f.diagnostics.get(k, np.nan)
+    row.update({k: f.diagnostics.get(k) for k in READER_COLUMNS})
+    return row
 
