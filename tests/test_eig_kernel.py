@@ -195,3 +195,23 @@ def test_polynomial_roots_alternative(kernel):
     kernel.mg_poly_roots_batch(500, 6, coef.ctypes.data, wr.ctypes.data, wi.ctypes.data)
     ref = np.array([np.roots(c) for c in coef])
     assert matching_error(wr + 1j * wi, ref) < 1e-9
+
+
+def test_a_matrix_on_which_bottom_shifts_cycle_converges_on_every_path(kernel):
+    """The Hoffmann state matrix of a set far from the defaults (eigenvalues -7.70 ± 1.02i and
+    9.46 ± 1.15i): with exceptional shifts from the window's bottom alone the double-shift
+    QR cycled for 60 sweeps without a deflation, and the kernel returned NaN for a valid set
+    where LAPACK gives 9.4629 (found by the evaluators' property test, seed 2841). Shifts
+    from the top and the bottom by turns, as LAPACK's dlahqr, converge; so does the same
+    matrix among partners in every lockstep width."""
+    a = np.array([[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0],
+                  [82.43163262, 28.60244269, 1.52807851, 0.0], [-16.20051875, 60.85608054, 0.0, 2.000313]])
+    ref = np.linalg.eigvals(a)
+    lam = kernel_eigvals(kernel, a[None])[0]
+    assert np.abs(lam[:, None] - ref[None, :]).min(axis=1).max() <= 1e-12 * np.abs(ref).max()
+    batch = np.stack([a, -a, a.T, 2.0 * a, a, np.eye(4), a, -a, a])
+    want = np.linalg.eigvals(batch).real.max(axis=1)
+    single = max_real_batch(kernel, batch, False)
+    assert np.abs(single - want).max() <= 1e-12 * np.abs(want).max()
+    for lanes in (2, 4, 8):
+        assert np.array_equal(max_real_batch(kernel, batch, True, lanes=lanes), single)

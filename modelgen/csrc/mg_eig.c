@@ -109,6 +109,10 @@ static void eig2(double p, double q, double r, double s, double *wr, double *wi)
     }
 }
 
+/* Sweeps without a deflation before the QR iteration gives up (LAPACK's dlahqr: 30 per
+ * row of the window, at least 300). */
+#define MG_HQR_MAX_ITERATIONS(n) (30 * ((n) > 10 ? (n) : 10))
+
 /* Francis double-shift QR on an upper Hessenberg matrix, eigenvalues only:
  * each sweep touches only the active, unreduced window [lo, hi]. */
 static int hqr(int n, double *a, double *wr, double *wi)
@@ -146,14 +150,21 @@ static int hqr(int n, double *a, double *wr, double *wi)
             iterations = 0;
             continue;
         }
-        if (iterations >= 60) return -1;
+        if (iterations >= MG_HQR_MAX_ITERATIONS(n)) return -1;
         /* shifts: eigenvalues of the trailing 2x2 (sum, product); ad hoc exceptional
-         * shifts break rare cycles. Everything here is in units of the matrix norm, so
-         * the squares below neither overflow nor underflow (the reflector is scale-free). */
+         * shifts break rare cycles, alternately from the window's top and its bottom (as
+         * LAPACK's dlahqr: from the bottom alone, a matrix with eigenvalues -7.7 +- 1.0i
+         * and 9.5 +- 1.2i cycled without deflating). Everything here is in units of the
+         * matrix norm, so the squares below neither overflow nor underflow (the
+         * reflector is scale-free). */
         double q = 1.0 / norm;
         double x = A_(hi, hi) * q, y = A_(hi - 1, hi - 1) * q;
         double w = (A_(hi, hi - 1) * q) * (A_(hi - 1, hi) * q);
-        if (iterations > 0 && iterations % 10 == 0) {
+        if (iterations > 0 && iterations % 20 == 10) {
+            double e = (fabs(A_(lo + 1, lo)) + fabs(A_(lo + 2, lo + 1))) * q;
+            x = y = A_(lo, lo) * q + 0.75 * e;
+            w = -0.4375 * e * e;
+        } else if (iterations > 0 && iterations % 20 == 0) {
             double e = (fabs(A_(hi, hi - 1)) + fabs(A_(hi - 1, hi - 2))) * q;
             x = y = A_(hi, hi) * q + 0.75 * e;
             w = -0.4375 * e * e;

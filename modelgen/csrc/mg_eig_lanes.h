@@ -155,14 +155,18 @@ static void SFX(lane_next)(int n, int m, VD *b, int l, struct lane *s)
             s->iterations = 0;
             continue;
         }
-        if (s->iterations >= 60) {
+        if (s->iterations >= MG_HQR_MAX_ITERATIONS(n)) {
             s->state = LANE_FAILED;
             return;
         }
         double q = 1.0 / norm;
         double x = L_(hi, hi) * q, y = L_(hi - 1, hi - 1) * q;
         double w = (L_(hi, hi - 1) * q) * (L_(hi - 1, hi) * q);
-        if (s->iterations > 0 && s->iterations % 10 == 0) {
+        if (s->iterations > 0 && s->iterations % 20 == 10) {     /* as hqr in mg_eig.c */
+            double e = (fabs(L_(lo + 1, lo)) + fabs(L_(lo + 2, lo + 1))) * q;
+            x = y = L_(lo, lo) * q + 0.75 * e;
+            w = -0.4375 * e * e;
+        } else if (s->iterations > 0 && s->iterations % 20 == 0) {
             double e = (fabs(L_(hi, hi - 1)) + fabs(L_(hi - 1, hi - 2))) * q;
             x = y = L_(hi, hi) * q + 0.75 * e;
             w = -0.4375 * e * e;
