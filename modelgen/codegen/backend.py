@@ -19,9 +19,12 @@ import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..errors import UserError
-from .ir import Function
+
+if TYPE_CHECKING:  # the IR (and sympy) only where code is generated
+    from .ir import Function
 
 #: folders of the shipped backends
 SHIPPED = Path(__file__).resolve().parent / "backends"

@@ -207,9 +207,17 @@ class Choices(click.Choice):
     """A choice whose values come from where they are registered, read when first needed
     (``--help`` of the group and the other commands never import them)."""
 
-    def __init__(self, values):
+    def __init__(self, values, always=("auto",)):
         self._values = values
+        self._always = tuple(always)
         super().__init__((), case_sensitive=True)
+
+    def convert(self, value, param, ctx):
+        # ``always``: values every registry lists (the default ``auto``), accepted without
+        # importing the registry (``--fit-strategy``'s imports the identification code)
+        if isinstance(value, str) and value in self._always:
+            return value
+        return super().convert(value, param, ctx)
 
     @property
     def choices(self):

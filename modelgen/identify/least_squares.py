@@ -30,7 +30,14 @@ import numpy as np
 from . import bands as _bands
 from . import gauss_newton
 from .base import Estimator, downsample
-from .casadi_law import compiled
+
+
+def compiled(*args, **kwargs):
+    """:func:`modelgen.identify.casadi_law.compiled` (casadi and sympy imported when a law is compiled)."""
+    from .casadi_law import compiled as _compiled
+
+    return _compiled(*args, **kwargs)
+
 
 __all__ = ["AlgebraicLeastSquares", "OutputError", "Transform", "constant_estimate"]
 

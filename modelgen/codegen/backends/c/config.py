@@ -8,7 +8,6 @@ take their argument types from it.
 from __future__ import annotations
 
 from ...backend import Backend, CFunction
-from .printer import CPrinter
 
 _P = ("const double *", "p")
 _N = ("long", "n")
@@ -27,10 +26,17 @@ INTERFACE = (
     CFunction("set_threads", (("int", "n_threads"),)),
 )
 
+def _printer():
+    """A new CPrinter (its module, and sympy, imported only when code is generated)."""
+    from .printer import CPrinter
+
+    return CPrinter()
+
+
 BACKEND = Backend(
     name="c",
     templates={"model.h.j2": "{name}.h", "model.c.j2": "{name}.c"},
-    printer=CPrinter,
+    printer=_printer,
     comment="c",
     order=1,
     evaluator=True,

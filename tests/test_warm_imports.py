@@ -1,0 +1,68 @@
+"""The warm path's entry points import neither sympy nor casadi (structural, not timed).
+
+sympy costs 0.25-0.5 s to import and casadi 0.03 s, in every process that imports them.
+Parsing ``modelgen run``'s options, importing the study and identification drivers and
+loading and calling a shipped model's generated evaluators (NumPy and C) need neither:
+the code printers (sympy) are imported only when code is generated, casadi only when an
+output-error fit compiles a law. Each check runs in a fresh interpreter, so what another
+test imported does not count.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+_HEAVY = ("sympy", "casadi")
+
+
+def _imported_after(code: str, tmp_path) -> dict:
+    """``{module: imported?}`` for :data:`_HEAVY` after running ``code`` in a fresh interpreter."""
+    probe = code + f"\nimport json, sys\nprint(json.dumps({{m: m in sys.modules for m in {_HEAVY!r}}}))\n"
+    env = dict(os.environ, MPLBACKEND="Agg")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, cwd=tmp_path,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def test_parsing_run_options_imports_no_symbolic_code(tmp_path):
+    code = ("from modelgen.commands.run import command\n"
+            "ctx = command.make_context('run', ['--out', 'study', '--backend', 'auto', '--fit-strategy', 'auto'])\n"
+            "assert ctx.params['backend'] == 'auto' and ctx.params['fit_strategy'] == 'auto'\n")
+    assert _imported_after(code, tmp_path) == {"sympy": False, "casadi": False}
+
+
+def test_study_and_identification_drivers_import_no_symbolic_code(tmp_path):
+    code = ("import modelgen.uq.study, modelgen.uq.tasks, modelgen.identify.fit, modelgen.report.write\n"
+            "import modelgen.codegen.evaluators, modelgen.codegen.backend\n"
+            "from modelgen.codegen.backend import evaluator_backends\n"
+            "assert evaluator_backends() == ['numpy', 'c']\n")
+    assert _imported_after(code, tmp_path) == {"sympy": False, "casadi": False}
+
+
+@pytest.mark.parametrize("backend", ["numpy", "c"])
+def test_generated_evaluators_load_and_run_without_sympy(tmp_path, backend):
+    """A shipped model's generated code (current in generated/) is loaded and evaluated; the
+    numbers are checked against the reference evaluator in the test process."""
+    from modelgen.model import load_model
+
+    model = load_model("hoffmann_coulomb")
+    expected = float(model.evaluator("reference").max_real(dict(model.parameters))[0])
+    code = ("from modelgen.model import load_model\n"
+            "m = load_model('hoffmann_coulomb')\n"
+            f"value = float(m.evaluator({backend!r}).max_real(dict(m.parameters))[0])\n"
+            f"assert abs(value - {expected!r}) <= 1e-9 * max(1.0, abs({expected!r})), value\n")
+    assert _imported_after(code, tmp_path) == {"sympy": False, "casadi": False}
+
+
+def test_generating_code_still_reaches_the_printers():
+    """The lazy printer factories build the sympy printers when code is generated."""
+    from modelgen.codegen.backend import get
+
+    assert type(get("c").printer()).__name__ == "CPrinter"
+    assert type(get("numpy").printer()).__name__ == "NumpyPrinter"
