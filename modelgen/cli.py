@@ -146,5 +146,34 @@ def main(argv: list[str] | None = None) -> int:
     return status if isinstance(status, int) else 0   # click returns an Exit's status without standalone mode
 
 
+def run() -> None:
+    """The console entry point (``modelgen``, ``python -m modelgen``): :func:`main`, then the
+    process ends with its status without the interpreter's teardown (:func:`exit_now`)."""
+    exit_now(main())
+
+
+def exit_now(status: int) -> None:
+    """End the process with ``status`` as the interpreter would, less its teardown.
+
+    What an exit does first still runs, in its order: the thread pools' exit hooks and the
+    join of every non-daemon thread, then the ``atexit`` functions (logging, multiprocessing,
+    temporary folders), then stdout and stderr are flushed. Skipped is the interpreter's
+    teardown: freeing every module's objects one by one (the procedure's arrays, the
+    derivations, the caches of sympy, NumPy and pyarrow), which cost a warm study 0.3-1 s
+    and writes nothing. Only for a finished command line; :func:`main` itself returns."""
+    import atexit
+    import os
+
+    shutdown = getattr(threading, "_shutdown", None)
+    if shutdown is None:                         # an interpreter without the hook: the usual exit
+        sys.exit(status)
+    shutdown()
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(status if isinstance(status, int) and 0 <= status <= 255 else 1)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

@@ -1,4 +1,5 @@
-"""The warm path's entry points import neither sympy nor casadi (structural, not timed).
+"""The warm path's entry points import neither sympy nor casadi, and the command line ends
+without the interpreter's teardown (structural tests, not timed).
 
 sympy costs 0.25-0.5 s to import and casadi 0.03 s, in every process that imports them.
 Parsing ``modelgen run``'s options, importing the study and identification drivers and
@@ -66,3 +67,34 @@ def test_generating_code_still_reaches_the_printers():
 
     assert type(get("c").printer()).__name__ == "CPrinter"
     assert type(get("numpy").printer()).__name__ == "NumpyPrinter"
+
+
+def test_exit_now_keeps_what_an_exit_does_first(tmp_path):
+    """:func:`modelgen.cli.exit_now`: the status, buffered output, atexit functions and the
+    join of a running non-daemon thread are kept (only the interpreter's teardown goes)."""
+    code = (
+        "import atexit, sys, threading, time\n"
+        "from pathlib import Path\n"
+        "from modelgen.cli import exit_now\n"
+        f"out = Path({str(tmp_path)!r})\n"
+        "atexit.register(lambda: (out / 'atexit').write_text('ran'))\n"
+        "def late():\n"
+        "    time.sleep(0.3)\n"
+        "    (out / 'thread').write_text('joined')\n"
+        "threading.Thread(target=late).start()\n"
+        "sys.stdout.write('buffered, no newline')\n"
+        "exit_now(3)\n"
+        "print('not reached')\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 3, done.stderr
+    assert done.stdout == "buffered, no newline"
+    assert (tmp_path / "atexit").read_text() == "ran"
+    assert (tmp_path / "thread").read_text() == "joined"
+
+
+def test_python_m_modelgen_keeps_its_exit_status(tmp_path):
+    ok = subprocess.run([sys.executable, "-m", "modelgen", "--version"], capture_output=True, text=True, cwd=tmp_path)
+    assert ok.returncode == 0 and ok.stdout.startswith("modelgen, version")
+    bad = subprocess.run([sys.executable, "-m", "modelgen", "run", "--seed", "-1"], capture_output=True, text=True,
+                         cwd=tmp_path)
+    assert bad.returncode == 2 and "--seed" in bad.stderr and "Traceback" not in bad.stderr

@@ -240,6 +240,10 @@ def _sequence_note(ci: dict) -> str:
 
 def _fe_options(assignments, ranges, solver, checks, points):
     """The study's options for matrix models (None when none of them is given)."""
+    ctx = click.get_current_context(silent=True)
+    if ctx is not None and all(ctx.get_parameter_source(name) is click.core.ParameterSource.DEFAULT
+                               for name in ("assignments", "ranges", "fe_solver", "fe_checks", "fe_map")):
+        return None      # all defaults: the FE study's module (scipy.sparse) is not imported for nothing
     from ..fe.study import FEStudyOptions
 
     values, spans = opt.parse_assignments(assignments), opt.parse_ranges(ranges)
