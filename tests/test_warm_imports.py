@@ -50,8 +50,13 @@ def test_study_and_identification_drivers_import_no_symbolic_code(tmp_path):
 def test_generated_evaluators_load_and_run_without_sympy(tmp_path, backend):
     """A shipped model's generated code (current in generated/) is loaded and evaluated; the
     numbers are checked against the reference evaluator in the test process."""
+    import shutil
+
+    from modelgen.codegen.build import compiler
     from modelgen.model import load_model
 
+    if backend == "c" and shutil.which(compiler()[0]) is None:
+        pytest.skip("no C compiler on this machine")
     model = load_model("hoffmann_coulomb")
     expected = float(model.evaluator("reference").max_real(dict(model.parameters))[0])
     code = ("from modelgen.model import load_model\n"
