@@ -177,3 +177,150 @@ def refuse_given(law, given: dict, option: str = "--set") -> None:
         name = why.split(" ", 1)[0] if why.split(" ", 1)[0] in mine else next(iter(mine))
         raise UserError(f"{option} {name}={mine[name]:g}: outside the admissible region of the friction law "
                         f"{law.name!r} ({why}); the law file's [admissible] declares where it is physical")
+
+
+# --- what every friction law must meet, declared region or not --------------------------
+
+_COEFFICIENTS: dict = {}
+
+
+def coefficient_range(law) -> tuple[float, float]:
+    """The values a coefficient of friction may take: the law file's ``[fit] ranges
+    coefficient``, else the measurement reader's physical range [0, 2]."""
+    from modelgen.symbolic.spec import COEFFICIENT_KEY, COEFFICIENT_RANGE
+
+    ranges = getattr(getattr(law, "fit", None), "ranges", None) or {}
+    lo, hi = ranges.get(COEFFICIENT_KEY, COEFFICIENT_RANGE)
+    return float(lo), float(hi)
+
+
+def _coefficient_functions(law):
+    """``(coefficient, rates, names)`` numpy functions of (params, inputs, states) and those
+    names (cached; rates None for a law without states; coefficient None when it uses other
+    symbols)."""
+    import sympy as sp
+
+    key = (_key(law), str(law.coefficient))
+    if key not in _COEFFICIENTS:
+        args = list(law.params) + list(law.inputs) + list(law.states)
+        expr = sp.sympify(law.coefficient)
+        coefficient = sp.lambdify(args, expr, modules="numpy") if expr.free_symbols <= set(args) else None
+        rates = sp.lambdify(args, list(law.rates), modules="numpy") if law.states else None
+        names = tuple(tuple(str(s) for s in group) for group in (law.params, law.inputs, law.states))
+        _COEFFICIENTS[key] = (coefficient, rates, names)
+    return _COEFFICIENTS[key]
+
+
+def _column(values, k: int) -> np.ndarray:
+    return np.broadcast_to(np.asarray(values, dtype=np.float64), (k,))
+
+
+def _batched_steady(law, rates, p: list, u: list, x0: np.ndarray, iterations: int = 30) -> np.ndarray:
+    """The law's steady states (n_states, K) at K input points ``u`` (n_inputs lists of (K,)) by
+    damped Newton from ``x0`` (n_states, K), every point at once with the law's symbolic
+    Jacobian; NaN at a point where it does not converge."""
+    _, jacobian, _ = _functions(law)
+    n, k = x0.shape
+    if jacobian is None:
+        return np.full((n, k), np.nan)
+    x = x0.copy()
+
+    def residual(z):
+        return np.array([_column(f, k) for f in rates(*p, *u, *z)])
+
+    def small(z, g):
+        return np.abs(g) <= np.maximum(1e-8 * (1.0 + np.abs(z)), 1e-8)
+
+    f = residual(x)
+    for _ in range(iterations):
+        if np.all(small(x, f)):
+            break
+        J = np.array([[_column(v, k) for v in row] for row in jacobian(*p, *u, *x)]).transpose(2, 0, 1)
+        ok = np.all(np.isfinite(J), axis=(1, 2)) & np.all(np.isfinite(f), axis=0)
+        dx = np.zeros_like(x)
+        if ok.any():
+            try:
+                dx[:, ok] = -np.linalg.solve(J[ok], f[:, ok].T[..., None])[..., 0].T
+            except np.linalg.LinAlgError:
+                dx[:, ok] = -np.einsum("kij,jk->ik", np.linalg.pinv(J[ok]), f[:, ok])
+        step = np.ones(k)
+        for _ in range(20):     # halve the step where it does not lower |f| (a log argument stepped below 0)
+            trial = x + step * dx
+            g = residual(trial)
+            worse = ~(np.sum(g ** 2, axis=0) <= np.sum(f ** 2, axis=0)) & (step > 1e-6) & ok
+            if not worse.any():
+                break
+            step[worse] *= 0.5
+        x, f = trial, g
+    converged = np.all(np.isfinite(x), axis=0) & np.all(small(x, f), axis=0)
+    x[:, ~converged] = np.nan
+    return x
+
+
+def steady_coefficients(law, params: dict, inputs: dict, states: dict | None = None) -> np.ndarray:
+    """The law's coefficient of friction (K,) at its steady state for each of K input points
+    (``inputs``: name -> (K,) or a number; Newton from ``states``, else 1 for each state);
+    NaN where the steady state is not found or the coefficient is not finite there."""
+    coefficient, rates, (pnames, unames, snames) = _coefficient_functions(law)
+    k = max([np.size(v) for v in inputs.values()] or [1])
+    if coefficient is None:
+        return np.full(k, np.nan)
+    p = [float(params.get(s, law.defaults.get(s, np.nan))) for s in pnames]
+    u = [_column(inputs.get(s, np.nan), k) for s in unames]
+    x = np.array([_column(float((states or {}).get(s, 1.0)), k) for s in snames]).reshape(-1, k)
+    with np.errstate(all="ignore"):
+        if rates is not None:
+            x = _batched_steady(law, rates, p, u, x)
+        value = np.asarray(coefficient(*p, *u, *x), dtype=np.complex128) if x.size or not law.states \
+            else np.full(k, np.nan)
+    value = np.broadcast_to(value, (k,))
+    real = value.real.copy()
+    real[(value.imag != 0) | ~np.isfinite(real)] = np.nan
+    return real
+
+
+def steady_coefficient(law, params: dict, inputs: dict, states: dict | None = None) -> float:
+    """:func:`steady_coefficients` at one input point (name -> value)."""
+    return float(steady_coefficients(law, params, inputs, states)[0])
+
+
+def unphysical(law, params: dict, inputs: dict, states: dict | None = None, along=None) -> list[str]:
+    """What a fitted law breaks of what every friction law must meet, whatever its file
+    declares: its coefficient of friction finite and within :func:`coefficient_range`
+    along the application (``along``: the fitted coefficient at the application's samples)
+    and at its steady state at every input point of ``inputs`` (name -> (K,): first the
+    application's mean inputs, where it must be finite, then inputs it visited, where it may
+    be undefined but not finite outside the range; ``states``: a start for the steady
+    state). One phrase each (empty: physical)."""
+    lo, hi = coefficient_range(law)
+    out = []
+    if along is not None and np.size(along):
+        a = np.asarray(along, dtype=np.float64)
+        bad = ~(np.isfinite(a) & (a >= lo) & (a <= hi))
+        if bad.any():
+            seen = a[np.isfinite(a)]
+            low, high = (seen.min(), seen.max()) if seen.size else (np.nan, np.nan)
+            out.append(f"the fitted coefficient of friction leaves [{lo:g}, {hi:g}] along the application "
+                       f"(from {low:.4g} to {high:.4g}; {int(bad.sum())} of {a.size} trace samples outside)")
+    if inputs is None:
+        return out
+    points = {k: np.atleast_1d(np.asarray(v, dtype=np.float64)) for k, v in inputs.items()}
+    k = max([v.size for v in points.values()] or [1])
+    finite = np.all([np.broadcast_to(np.isfinite(v), (k,)) for v in points.values()], axis=0) if points \
+        else np.ones(k, dtype=bool)
+    if not finite[0]:
+        return out
+    points = {name: np.broadcast_to(v, (k,))[finite] for name, v in points.items()}
+    mu = steady_coefficients(law, params, points, states)
+    # the first point (the mean inputs) must have a finite steady coefficient; elsewhere a law
+    # may be undefined (the ageing law at rest) but never finite and outside the range
+    bad = ~(np.isfinite(mu) & (mu >= lo) & (mu <= hi))
+    bad[1:] &= np.isfinite(mu[1:])
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        where = ", ".join(f"{name} = {v[i]:.4g}" for name, v in points.items())
+        value = "not finite (no steady state found)" if not np.isfinite(mu[i]) else f"{mu[i]:.4g}"
+        at = "the mean inputs" if i == 0 else "inputs the application visited"
+        out.append(f"the fitted law's steady coefficient of friction at {at} ({where}) is {value}, outside "
+                   f"[{lo:g}, {hi:g}] (at {int(bad.sum())} of the {mu.size} input points checked)")
+    return out

@@ -155,7 +155,7 @@ def estimate(app, law, options=None, signals: Signals | None = None) -> Estimato
         est = _bounded(app, prepared, opts, signals, est)
     _require_finite(est)
     flag_bounds(est)
-    if est.status_ == "ok" and admissible.declared(prepared.law):
+    if est.status_ == "ok":
         est = _require_admissible(est, app, prepared, opts, signals)
     _adequacy(est, prepared, signals)
     return est
@@ -188,34 +188,99 @@ def _state_hint(law: PreparedLaw, signals: Signals) -> dict:
 
 
 def _require_admissible(est: Estimator, app, law: PreparedLaw, options: FitOptions, signals: Signals) -> Estimator:
-    """``ok`` only inside the law file's ``[admissible]`` region. An equation-error fit
-    outside it is refitted by output error from a start inside the bounds (which keeps
-    one-signed parameters on their side); a fit that stays outside is ``inadmissible``
-    with what it breaks."""
-    inputs, hint = _operating_inputs(law, signals), _state_hint(law, signals)
-    broken = admissible.violations(law.law, est.params_, inputs, hint, skip=law.fixed)
+    """``ok`` only inside the law file's ``[admissible]`` region and with what every friction
+    law must meet (:func:`.admissible.unphysical`: the fitted coefficient within its range
+    along the application and at the steady state at the mean inputs), declared or not. An
+    equation-error fit outside is refitted by output error from a start inside the bounds
+    (which keeps one-signed parameters on their side); a fit that stays outside is
+    ``inadmissible`` with what it breaks."""
+    inputs, hint, visited = _operating_inputs(law, signals), _state_hint(law, signals), _visited_inputs(law, signals)
+    broken = _broken(est, law, inputs, hint, visited)
     if not broken:
         return est
     if est.strategy_ == "equation-error" and law.states:
         start = {k: v for k, v in admissible.project(law.law, est.params_).items() if np.isfinite(v)}
         oe = OutputError(law, options, start=start).fit(app, signals)
         _require_finite(oe)
-        again = admissible.violations(law.law, oe.params_, inputs, hint, skip=law.fixed) if oe.status_ == "ok" \
-            else None
+        again = _broken(oe, law, inputs, hint, visited) if oe.status_ == "ok" else None
         if again == []:
             oe.diagnostics_["admissible_refit"] = ("equation error gave " + "; ".join(broken)
                                                    + ": refitted by output error inside the admissible region")
             return oe
-        reason = "outside the law's admissible region: " + "; ".join(broken)
+        reason = _outside_reason(law) + "; ".join(broken)
+        refit = "; refitted inside its bounds by output error: " if admissible.declared(law.law) \
+            else "; refitted by output error: "
         if again:
-            reason += "; refitted inside its bounds by output error: " + "; ".join(again)
+            reason += refit + "; ".join(again)
         elif oe.status_ != "ok":
-            reason += f"; refitted inside its bounds by output error: {oe.reason_ or oe.status_}"
+            reason += refit + (oe.reason_ or oe.status_)
         est.status_, est.reason_ = "inadmissible", reason
         return est
     est.status_ = "inadmissible"
-    est.reason_ = "outside the law's admissible region: " + "; ".join(broken)
+    est.reason_ = _outside_reason(law) + "; ".join(broken)
     return est
+
+
+def _broken(est: Estimator, law: PreparedLaw, inputs: dict, hint: dict, visited: dict) -> list[str]:
+    """What the fitted ``est`` breaks: the declared region (relax at the mean ``inputs``),
+    then every friction law's checks on its coefficient (along its simulated trace and at
+    the steady state at the ``visited`` inputs)."""
+    broken = admissible.violations(law.law, est.params_, inputs, hint, skip=law.fixed) \
+        if admissible.declared(law.law) else []
+    return broken + admissible.unphysical(law.law, est.params_, visited, hint, _fitted_coefficient(est, law))
+
+
+#: windows of an application over which its inputs are averaged for the steady-coefficient check
+VISITED_WINDOWS = 16
+#: the quantiles of each input at whose samples the steady coefficient is checked too
+VISITED_QUANTILES = (0.01, 0.99)
+
+
+def _visited_inputs(law: PreparedLaw, signals: Signals) -> dict:
+    """Input points the application visited (name -> (K,)): first its mean inputs, then the
+    mean of each input over each of :data:`VISITED_WINDOWS` consecutive windows of its
+    samples, then the samples (every input as measured there) where one input is at a
+    quantile of :data:`VISITED_QUANTILES` — the inputs the fit saw at their ends."""
+    raws = {name: np.asarray(signals.raw(law.column(name)), dtype=np.float64) for name in law.inputs}
+    out = {}
+    for name, raw in raws.items():
+        seen = np.isfinite(raw)
+        if not raw.size:
+            out[name] = np.array([np.nan])
+            continue
+        starts = np.unique(np.linspace(0, raw.size, VISITED_WINDOWS + 1).astype(np.int64)[:-1])
+        sums = np.add.reduceat(np.where(seen, raw, 0.0), starts)
+        counts = np.add.reduceat(seen.astype(np.float64), starts)
+        with np.errstate(all="ignore"):
+            means = np.where(counts > 0, sums / counts, np.nan)
+            mean = float(sums.sum() / counts.sum()) if counts.sum() else np.nan
+        out[name] = np.concatenate([[mean], means])
+    rows = np.flatnonzero(np.all([np.isfinite(r) for r in raws.values()], axis=0)) if raws else np.array([], int)
+    if rows.size:
+        picks = []
+        for raw in raws.values():
+            order = np.argsort(raw[rows], kind="stable")
+            picks += [rows[order[int(q * (rows.size - 1))]] for q in VISITED_QUANTILES]
+        out = {name: np.concatenate([out[name], raws[name][picks]]) for name in out}
+    return out
+
+
+def _fitted_coefficient(est: Estimator, law: PreparedLaw):
+    """The fitted coefficient along the application (the trace's simulated coefficient
+    output), or None without a trace."""
+    trace = est.trace_ or {}
+    simulated = trace.get("simulated") or {}
+    for name, (_, expr) in (getattr(law.law, "outputs", None) or {}).items():
+        if name in simulated and str(expr) == law.coefficient:
+            return simulated[name]
+    return None
+
+
+def _outside_reason(law: PreparedLaw) -> str:
+    if admissible.declared(law.law):
+        return "outside the law's admissible region: "
+    return ("the law file declares no [admissible] region, and the fit breaks what every friction law "
+            "must meet: ")
 
 
 def _outside_bounds(law: PreparedLaw, params: dict) -> list[str]:
