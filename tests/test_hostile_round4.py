@@ -110,3 +110,54 @@ def test_a_steady_coefficient_outside_the_range_at_a_visited_input_is_named_and_
     assert len(why) == 1 and "inputs the application visited (v_r = 0.01) is 2.703, outside [0, 2]" in why[0]
     why = admissible.unphysical(rs, p, {"v_r": np.array([0.0, v0])})
     assert why and "at the mean inputs (v_r = 0) is not finite" in why[0]
+
+
+def test_a_shared_fit_reports_the_standard_errors_of_its_own_values_and_judges_them(tmp_path):
+    """``[fit] shared`` (docs/model-files.md): after the joint fit each application's values
+    change; the standard errors beside them were the per-application pass's, bit for bit
+    (computed at other values), and the joint values were never judged by ``max_rel_se``
+    or the admissible checks. Now the covariance is the sandwich at the joint solution."""
+    from modelgen.identify.fit import fit_procedure
+
+    plain = RELAX_LAW.replace('name = "slip_relax"', 'name = "slip_relax_alone"') + \
+        '\n[fit]\nstrategy = "output-error"\n'      # what auto picks for a law with a shared parameter
+    shared = RELAX_LAW + '\n[fit]\nshared = ["kr"]\n'
+    data = _relaxing_records(tmp_path / "relax.csv", [(0.3, 0.45), (0.3, 0.5), (0.3, 0.6)], seed=3)
+    laws = {}
+    for name, text in (("alone", plain), ("shared", shared)):
+        folder = tmp_path / name
+        folder.mkdir()
+        laws[name] = prepare(modelgen.load_model(_composed(folder, text)).law)
+    alone = fit_procedure(open_procedure(data), laws["alone"])
+    joint = fit_procedure(open_procedure(data), laws["shared"])
+    assert [f.status for f in alone] == [f.status for f in joint] == ["ok"] * 3
+    kr = {f.params["kr"] for f in joint}
+    assert len(kr) == 1 and 0.25 < kr.pop() < 0.35
+    for a, j in zip(alone, joint):
+        se_a, se_j = np.sqrt(np.diag(a.covariance)), np.sqrt(np.diag(j.covariance))
+        assert a.params["mu_inf"] != j.params["mu_inf"]
+        assert not np.allclose(se_a, se_j, rtol=1e-6, atol=0)      # before: identical
+        assert np.all(np.isfinite(se_j)) and np.all(se_j > 0)
+        assert 0.2 < se_j[1] / se_a[1] < 5
+
+
+def test_a_shared_value_with_a_standard_error_above_max_rel_se_is_not_ok(tmp_path):
+    """The joint rule as the per-application one: a shared standard error above
+    ``max_rel_se`` x value flags every application that carries it."""
+    from modelgen.identify import shared as shared_fit
+    from modelgen.identify.fit import estimate
+
+    law = prepare(modelgen.load_model(_composed(tmp_path, RELAX_LAW + '\n[fit]\nshared = ["kr"]\n')).law)
+    data = _relaxing_records(tmp_path / "relax.csv", [(0.3, 0.45)], seed=4)
+    est = estimate(next(open_procedure(data).applications()), law)
+    assert est.status_ == "ok"
+    theta = est.solution_.theta
+    kr = est.params_["kr"]
+    index = [est.transform_.names.index("kr")]
+    # a joint variance of kr (in the fit's own coordinates) twice its value squared
+    factor = est.transform_.jacobian_factor(theta[:len(est.transform_.names)])[index[0]]
+    cov_shared = np.array([[(2 * kr / factor) ** 2]])
+    shared_fit._joint_covariance(est, theta, (est.solution_.r, est.solution_.J), index, cov_shared)
+    assert est.status_ == "non-identifiable"
+    assert "joint fit of the shared parameters" in est.reason_ and "kr" in est.reason_
+    assert np.isnan(est.params_["kr"])

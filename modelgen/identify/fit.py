@@ -448,10 +448,13 @@ def _joint(task: tuple) -> list[ApplicationFit]:
     with blas_threads(1):
         ests = [row[name] for row in _fit_each(apps, {name: law}, options, _estimator)]
         fit_shared(law, ests)
-        for est in ests:
+        for i, (app, est) in enumerate(zip(apps, ests)):
             if "shared" in est.diagnostics_ and est.status_ == "ok":
                 est.diagnostics_.pop("at_bound", None)
+                _require_finite(est)
                 flag_bounds(est)
+                if est.status_ == "ok":     # the joint values are judged like any fit's
+                    ests[i] = est = _require_admissible(est, app, law, options, est.signals_)
                 _adequacy(est, law, est.signals_)
         return [est.result() for est in ests]
 

@@ -188,6 +188,48 @@ def _records(ests, thetas, parts, shared_idx, law) -> None:
         est.diagnostics_["shared"] = ", ".join(law.shared)
         for j, name in enumerate(law.shared):
             est.diagnostics_[f"se_shared_{name}"] = float(np.sqrt(abs(cov_shared[j, j])) * abs(factor[j]))
+        if est.status_ == "ok":
+            _joint_covariance(est, theta, parts[i], shared_idx, cov_shared)
+
+
+def _joint_covariance(est, theta: np.ndarray, part: tuple, shared_idx: list, cov_shared: np.ndarray) -> None:
+    """The application's covariance at the joint solution, and its status from it by the
+    per-application rules (``max_rel_se``, degenerate directions): the sandwich of the
+    application's own residuals and Jacobian there, every unknown free (what its data alone
+    say at the joint values), and for the shared parameters the joint standard error
+    (``se_shared_<p>``) judged against ``max_rel_se`` too. Without this the table kept the
+    per-application pass's standard errors (at other values) beside the joint values, and a
+    shared value with a standard error above its own was ``ok``.
+
+    The locals' covariance with the shared unknowns held (plus their propagated
+    uncertainty) was tried and is not calibrated: rate-and-state velocity steps, 4 seeds of
+    20 applications, RMS z of mu_0 1.8-2.6 (this sandwich: 0.5-1.2)."""
+    from .least_squares import _embed
+
+    r, J = part
+    law, k = est.law, len(est.transform_.names)
+    cov_theta, condition, degenerate = gauss_newton.covariance(J, r, est.options.rcond, time_index=est._time_index(r),
+                                                               noise=est._noise_layout(r))
+    factor = est.transform_.jacobian_factor(theta[:k])
+    with np.errstate(over="ignore", invalid="ignore"):
+        cov = cov_theta[:k, :k] * factor[:, None] * factor[None, :]
+        errors = np.sqrt(np.abs(np.diag(cov)))
+        for j, c in enumerate(shared_idx):
+            errors[c] = np.sqrt(abs(cov_shared[j, j])) * abs(factor[c])
+    free = list(est.transform_.names)
+    values = dict(est.params_)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = errors / np.abs([values[n] for n in free])
+    blocked, reasons = est._unidentified(free, {i for i in degenerate if i < k and i not in shared_idx}, rel,
+                                         condition)
+    for j in blocked:
+        values[free[j]] = float("nan")
+    est.params_ = values
+    est.covariance_ = _embed(cov, [law.params.index(n) for n in free], len(law.params),
+                             [law.params.index(free[j]) for j in blocked])
+    if blocked:
+        est.status_ = "non-identifiable"
+        est.reason_ = "joint fit of the shared parameters: " + "; ".join(reasons)
 
 
 def _shared_constant(ests: dict, law) -> None:
