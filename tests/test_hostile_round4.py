@@ -161,3 +161,19 @@ def test_a_shared_value_with_a_standard_error_above_max_rel_se_is_not_ok(tmp_pat
     assert est.status_ == "non-identifiable"
     assert "joint fit of the shared parameters" in est.reason_ and "kr" in est.reason_
     assert np.isnan(est.params_["kr"])
+
+
+@pytest.mark.parametrize("command", [["fit"], ["run"], ["data", "info"]])
+def test_a_column_mapped_twice_is_refused_naming_both(tmp_path, capsys, command):
+    """``--columns mu=COF,mu=mu``: the last mapping used to win silently (the fit ran on
+    whichever came last); like ``--set`` and the other options it is one line, exit 2."""
+    from modelgen.cli import main
+
+    data = tmp_path / "d.csv"
+    data.write_text("application,time,mu,temperature,normal_force,velocity\n1,0,0.4,20,100,1\n")
+    args = [*command, "--columns", "mu=COF,mu=mu"]
+    args += [str(data)] if command == ["data", "info"] else ["--data", str(data), "--out", str(tmp_path / "o")]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.strip().splitlines() == ["modelgen: --columns: 'mu' given twice ('COF' and 'mu'); map each name once"]
+    assert not (tmp_path / "o").exists()

@@ -64,6 +64,8 @@ def parse_column_mapping(text: str | None) -> dict[str, str]:
             raise UserError(f"--columns: unknown name {key!r} (known: {', '.join(COLUMNS)})")
         if not value:
             raise UserError(f"--columns: empty column name for {key!r}")
+        if key in mapping:     # the last one used to win silently
+            raise UserError(f"--columns: {key!r} given twice ({mapping[key]!r} and {value!r}); map each name once")
         mapping[key] = value
     return mapping
 
