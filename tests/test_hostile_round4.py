@@ -177,3 +177,54 @@ def test_a_column_mapped_twice_is_refused_naming_both(tmp_path, capsys, command)
     err = capsys.readouterr().err
     assert err.strip().splitlines() == ["modelgen: --columns: 'mu' given twice ('COF' and 'mu'); map each name once"]
     assert not (tmp_path / "o").exists()
+
+
+UNDECLARED_COULOMB = """
+[law]
+name = "plain_coulomb"
+inputs = []
+coefficient = "mu"
+
+[parameters]
+mu = { default = 0.4, unit = "-", description = "coefficient of friction" }
+"""
+
+
+def _fe_with_undeclared_coulomb(folder):
+    """The test FE Hoffmann matrices composed with a Coulomb law written without
+    ``[admissible]`` (docs/model-files.md: "A law without [states] is algebraic: Coulomb is
+    coefficient = "mu" with a parameter mu")."""
+    import shutil
+    from pathlib import Path
+
+    source = Path(__file__).parent / "data" / "fe_hoffmann"
+    for f in source.iterdir():
+        if f.suffix in (".toml", ".npy", ".npz", ".mtx", ".mat") and "matrix_" not in f.name:
+            shutil.copy(f, folder / f.name)
+    (folder / "plain_coulomb.toml").write_text(UNDECLARED_COULOMB)
+    (folder / "model.toml").write_text('[model]\nname = "fe_plain_coulomb"\nmechanics = "hoffmann_matrices.toml"\n'
+                                       'friction = "plain_coulomb.toml"\n')
+    return folder / "model.toml"
+
+
+def test_a_coefficient_parameter_outside_0_2_is_never_evaluated_as_a_brake_whatever_the_law_declares(tmp_path, capsys):
+    """A Coulomb law without ``[admissible]``: mu = -0.3 reversed the friction force and was
+    evaluated (a matrix model's max Re finite, ``cea --set mu=-0.3`` printed eigenvalues);
+    the shipped Coulomb refused it only because its file declares mu >= 0. The coefficient
+    of friction is held to [0, 2] for every law: on the command line one line, exit 2; in a
+    parameter set invalid with the reason."""
+    from modelgen.cli import main
+
+    model_file = _fe_with_undeclared_coulomb(tmp_path)
+    ev = modelgen.load_model(str(model_file)).evaluator("sparse")
+    values = ev.max_real({"mu": np.array([0.3, -0.3, 2.5])})
+    assert np.isfinite(values[0]) and np.isnan(values[1]) and np.isnan(values[2])
+    valid, reason = ev.validity({"mu": np.array([0.3, -0.3])})
+    assert valid.tolist() == [True, False] and "the coefficient of friction mu = -0.3 < 0" in reason[1]
+    capsys.readouterr()
+    assert main(["cea", str(model_file), "--set", "mu=-0.3"]) == 2
+    captured = capsys.readouterr()
+    assert not captured.out
+    assert captured.err.strip().splitlines() == [
+        "modelgen: --set mu=-0.3: the coefficient of friction mu = -0.3 < 0: a coefficient of friction lies in "
+        "[0, 2] (the friction law 'plain_coulomb', whatever its [admissible] declares)"]

@@ -54,10 +54,25 @@ def _functions(law):
     return _FUNCTIONS[key]
 
 
-def declared(law) -> bool:
-    """Whether the law declares an admissible region (bounds, conditions or relax)."""
+def table(law) -> bool:
+    """Whether the law file declares an admissible region (``[admissible]`` bounds, conditions
+    or relax)."""
     spec = getattr(law, "admissible", None) or {}
     return bool(spec.get("bounds") or spec.get("conditions") or spec.get("relax"))
+
+
+def _bare_coefficient(law) -> str | None:
+    """The parameter that is the law's coefficient of friction itself (Coulomb's ``mu``), or
+    None."""
+    name = str(getattr(law, "coefficient", ""))
+    return name if name in {str(p) for p in getattr(law, "params", ())} else None
+
+
+def declared(law) -> bool:
+    """Whether :func:`outside` has anything to check for ``law``: its declared region
+    (:func:`table`) or a parameter that is its coefficient of friction, which every law holds
+    to :func:`coefficient_range` whatever its file declares."""
+    return table(law) or _bare_coefficient(law) is not None
 
 
 def _steady_states(law, p: list, u: list, start: np.ndarray, rates) -> np.ndarray:
@@ -133,6 +148,15 @@ def project(law, params: dict) -> dict:
     return out
 
 
+def _mark_range(out: np.ndarray, value: np.ndarray, lo: float, hi: float, what: str) -> None:
+    """``out[i] = "<what> = <value> < lo"`` (or ``> hi``) where ``value[i]`` leaves [lo, hi] and
+    ``out[i]`` is still "" (in place)."""
+    for i in np.flatnonzero((out == "") & (value < lo)):
+        out[i] = f"{what} = {value[i]:.4g} < {lo:g}"
+    for i in np.flatnonzero((out == "") & (value > hi)):
+        out[i] = f"{what} = {value[i]:.4g} > {hi:g}"
+
+
 def outside(law, params: dict, signs_only: bool = False) -> list[str]:
     """What the law parameters ``params`` (name -> float or (N,), the law's units) break of
     the law's declared bounds and conditions, per set: a list of N phrases ("" inside; the
@@ -148,31 +172,36 @@ def outside(law, params: dict, signs_only: bool = False) -> list[str]:
     out = np.full(n, "", dtype=object)
     for name, (lo, hi) in spec.get("bounds", {}).items():
         value = values.get(name)
-        if value is None or (signs_only and 0.0 not in (lo, hi)):
-            continue
-        for i in np.flatnonzero((out == "") & (value < lo)):
-            out[i] = f"{name} = {value[i]:.4g} < {lo:g}"
-        for i in np.flatnonzero((out == "") & (value > hi)):
-            out[i] = f"{name} = {value[i]:.4g} > {hi:g}"
+        if value is not None and not (signs_only and 0.0 not in (lo, hi)):
+            _mark_range(out, value, lo, hi, name)
     if spec.get("conditions") and not signs_only:
         conditions, _, _ = _functions(law)
         for reason, fn in conditions:
             with np.errstate(all="ignore"):
                 held = np.broadcast_to(np.asarray(fn(*[values[k] for k in names]), dtype=np.float64), (n,))
             out[(out == "") & ~(held > 0) & np.all([np.isfinite(values[k]) for k in names], axis=0)] = reason
+    bare = _bare_coefficient(law)
+    if bare is not None:     # the coefficient is dimensionless: its range holds in model units too
+        _mark_range(out, values[bare], *coefficient_range(law), f"the coefficient of friction {bare}")
     return [str(x) for x in out]
 
 
 def refuse_given(law, given: dict, option: str = "--set") -> None:
     """Refuse user-given law parameter values (name -> float, model units) of the wrong sign
-    for the law's declared admissible bounds: one line naming ``option`` and the parameter
-    (a UserError, exit 2)."""
+    for the law's declared admissible bounds, or a coefficient of friction given as a
+    parameter outside :func:`coefficient_range` (any law): one line naming ``option`` and the
+    parameter (a UserError, exit 2)."""
     from ..errors import UserError
 
     mine = {k: float(v) for k, v in given.items() if k in {str(s) for s in law.params}}
     if not mine:
         return
     why = outside(law, mine, signs_only=True)[0]
+    bare = _bare_coefficient(law)
+    if why and bare in mine and why.startswith("the coefficient of friction"):
+        lo, hi = coefficient_range(law)
+        raise UserError(f"{option} {bare}={mine[bare]:g}: {why}: a coefficient of friction lies in "
+                        f"[{lo:g}, {hi:g}] (the friction law {law.name!r}, whatever its [admissible] declares)")
     if why:
         name = why.split(" ", 1)[0] if why.split(" ", 1)[0] in mine else next(iter(mine))
         raise UserError(f"{option} {name}={mine[name]:g}: outside the admissible region of the friction law "

@@ -208,7 +208,7 @@ def _require_admissible(est: Estimator, app, law: PreparedLaw, options: FitOptio
                                                    + ": refitted by output error inside the admissible region")
             return oe
         reason = _outside_reason(law) + "; ".join(broken)
-        refit = "; refitted inside its bounds by output error: " if admissible.declared(law.law) \
+        refit = "; refitted inside its bounds by output error: " if admissible.table(law.law) \
             else "; refitted by output error: "
         if again:
             reason += refit + "; ".join(again)
@@ -226,7 +226,7 @@ def _broken(est: Estimator, law: PreparedLaw, inputs: dict, hint: dict, visited:
     then every friction law's checks on its coefficient (along its simulated trace and at
     the steady state at the ``visited`` inputs)."""
     broken = admissible.violations(law.law, est.params_, inputs, hint, skip=law.fixed) \
-        if admissible.declared(law.law) else []
+        if admissible.table(law.law) else []
     return broken + admissible.unphysical(law.law, est.params_, visited, hint, _fitted_coefficient(est, law))
 
 
@@ -277,7 +277,7 @@ def _fitted_coefficient(est: Estimator, law: PreparedLaw):
 
 
 def _outside_reason(law: PreparedLaw) -> str:
-    if admissible.declared(law.law):
+    if admissible.table(law.law):
         return "outside the law's admissible region: "
     return ("the law file declares no [admissible] region, and the fit breaks what every friction law "
             "must meet: ")
