@@ -228,3 +228,31 @@ def test_a_coefficient_parameter_outside_0_2_is_never_evaluated_as_a_brake_whate
     assert captured.err.strip().splitlines() == [
         "modelgen: --set mu=-0.3: the coefficient of friction mu = -0.3 < 0: a coefficient of friction lies in "
         "[0, 2] (the friction law 'plain_coulomb', whatever its [admissible] declares)"]
+
+
+def test_a_model_file_and_a_reading_profile_saved_with_a_byte_order_mark_read_as_without(tmp_path):
+    """A Windows editor saves UTF-8 with a byte-order mark (and CRLF line ends); the CSV reader
+    accepts it (docs/data.md), the model-file and profile readers said "malformed TOML:
+    Invalid statement (at line 1, column 1)". Odd but valid TOML (dotted keys, a
+    multi-line coefficient with a line-ending backslash, a trailing comma in an array) reads
+    as the plain file."""
+    from modelgen.data.profile import PROFILE_DIR, read_profile
+
+    odd = ('\ufeff# saved by a Windows editor\r\n[law]\r\nname = \'odd_stribeck\'\r\n'
+           'inputs = [\r\n  "v_r", # speed\r\n]\r\n'
+           'coefficient = """mu_k + (mu_s - mu_k)*\\\r\n  exp(-v_r/v_s)"""\r\n\r\n'
+           '[parameters.mu_s]\r\ndefault = 0.5\r\n'
+           'unit = "-"\r\ndescription = "static"\r\n[parameters]\r\nmu_k.default = 0.3\r\nmu_k.unit = "-"\r\n'
+           'mu_k.description = "kinetic"\r\nv_s = { default = 1e0, unit = "m/s", description = "speed" }\r\n'
+           '[measured]\r\nv_r = "velocity"\r\n')
+    (tmp_path / "odd_stribeck.toml").write_bytes(odd.encode("utf-8"))
+    (tmp_path / "model.toml").write_bytes('\ufeff[model]\r\nname = "hoffmann_odd"\r\nmechanics = "hoffmann.toml"\r\n'
+                                          'friction = "odd_stribeck.toml"\r\n'.encode("utf-8"))
+    law = modelgen.load_model(str(tmp_path / "model.toml")).law
+    assert str(law.coefficient) == str(modelgen.load_model("hoffmann_stribeck").law.coefficient)
+    assert law.defaults == {"mu_s": 0.5, "mu_k": 0.3, "v_s": 1.0}
+    shipped = sorted(PROFILE_DIR.glob("*.toml"))[0]
+    marked = tmp_path / shipped.name
+    marked.write_bytes(b"\xef\xbb\xbf" + shipped.read_bytes())
+    assert read_profile(marked) == read_profile(shipped) or repr(read_profile(marked)).replace(
+        str(marked), str(shipped)) == repr(read_profile(shipped))

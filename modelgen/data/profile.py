@@ -230,7 +230,7 @@ def read_profile(path) -> Profile:
     file = find_profile(path)
     source = str(file)
     try:
-        data = tomllib.loads(file.read_text(encoding="utf-8"))
+        data = tomllib.loads(file.read_text(encoding="utf-8-sig"))   # a byte-order mark is no error
     except (OSError, UnicodeDecodeError) as exc:
         raise UserError(f"cannot read the profile ({exc})", source=source) from None
     except tomllib.TOMLDecodeError as exc:

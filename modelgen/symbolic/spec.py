@@ -312,7 +312,7 @@ def read_toml(path: Path) -> dict:
     except OSError as exc:
         raise ModelFileError(f"cannot read model file: {exc.strerror}", source=str(path)) from None
     try:
-        document = tomllib.loads(data.decode("utf-8"))
+        document = tomllib.loads(data.decode("utf-8-sig"))   # a byte-order mark (Windows editors) is no error
     except UnicodeDecodeError:
         raise ModelFileError("model file is not UTF-8 text", source=str(path)) from None
     except tomllib.TOMLDecodeError as exc:
