@@ -256,3 +256,25 @@ def test_a_model_file_and_a_reading_profile_saved_with_a_byte_order_mark_read_as
     marked.write_bytes(b"\xef\xbb\xbf" + shipped.read_bytes())
     assert read_profile(marked) == read_profile(shipped) or repr(read_profile(marked)).replace(
         str(marked), str(shipped)) == repr(read_profile(shipped))
+
+
+def test_an_indefinite_mass_matrix_with_a_positive_diagonal_is_not_a_divergence(tmp_path, capsys):
+    """M = [[1, 2], [2, 1]] (a permuted or mis-scaled term: eigenvalues 3 and -1) passed the
+    negative-diagonal check and ``cea`` printed a confident "divergence"; a 2 x 2 principal
+    minor below zero (m_12² > m_11 m_22) is now an invalid set naming the DOFs. A singular
+    but semi-definite M (a massless DOF) is still analysed."""
+    import scipy.io
+    import scipy.sparse
+
+    from modelgen.cli import main
+
+    model_file = _fe_with_undeclared_coulomb(tmp_path)
+    scipy.io.mmwrite(tmp_path / "mass.mtx", scipy.sparse.csr_matrix(np.array([[1.0, 2.0], [2.0, 1.0]])))
+    capsys.readouterr()
+    assert main(["cea", str(model_file), "--set", "mu=0.3"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "the mass matrix is not positive semi-definite: its entry 2 at DOFs (1, 2)" in err[0]
+    ev = modelgen.load_model(str(model_file)).evaluator("sparse")
+    assert np.isnan(ev.max_real({"mu": np.array([0.3])})[0])
+    scipy.io.mmwrite(tmp_path / "mass.mtx", scipy.sparse.csr_matrix(np.array([[1.0, 0.0], [0.0, 0.0]])))
+    assert main(["cea", str(model_file), "--set", "mu=0.3", "--format", "json"]) == 0

@@ -321,6 +321,7 @@ class _TermChecks:
         self.mass_terms = np.flatnonzero([where == "assembly.M" for where, _ in system.term_names])
         self.mass_diagonals = np.array([system.matrices[system.term_names[k][1]].diagonal()
                                         for k in self.mass_terms]).reshape(len(self.mass_terms), n)
+        self.mass_pairs = _off_diagonal_pairs([system.matrices[system.term_names[k][1]] for k in self.mass_terms], n)
 
     def at(self, pm: np.ndarray, mu: np.ndarray, j: int, names=None) -> str:
         """``"Omega=1e+200, mu=0.4"``: the parameters (all, or ``names``) of set ``j``."""
@@ -390,6 +391,34 @@ class _TermChecks:
             out[j] = (f"assembly.M: the mass matrix has a negative diagonal entry ({diagonals[u, dof]:.6g} at DOF "
                       f"{dof + 1}, 1-based) at {self.at(pm, mu, j)}: a mass matrix is positive semi-definite, so a "
                       "term's sign or unit is wrong (its eigenvalues would read as a divergence, not as squeal)")
+        self._indefinite_mass(out, pm, mu, sets, which, unique, diagonals)
+
+    def _indefinite_mass(self, out, pm, mu, sets, which, unique, diagonals) -> None:
+        """Fill ``out[j]`` (where still "") for sets whose assembled M has a 2 x 2 principal
+        minor below zero, ``m_ij² > m_ii m_jj`` for the symmetric part — not positive
+        semi-definite although every diagonal entry is positive (a permuted or mis-scaled
+        term; M = [[1, 2], [2, 1]] gave a confident "divergence")."""
+        index, inverse, weights = self.mass_pairs
+        if not index[0].size:
+            return
+        for u in range(unique.shape[0]):
+            with np.errstate(all="ignore"):
+                values = np.bincount(inverse, weights=np.concatenate([c * w for c, w in zip(unique[u], weights)]),
+                                     minlength=index[0].size)
+                d = diagonals[u]
+                excess = values ** 2 - d[index[0]] * d[index[1]] * (1.0 + 1e-9)
+            bad = np.flatnonzero(excess > 1e-300)
+            if not bad.size:
+                continue
+            k = int(bad[np.argmax(excess[bad])])
+            i, jj = int(index[0][k]), int(index[1][k])
+            for j in sets[which == u]:
+                if not out[j]:
+                    out[j] = (f"assembly.M: the mass matrix is not positive semi-definite: its entry "
+                              f"{values[k]:.6g} at DOFs ({i + 1}, {jj + 1}) (1-based) exceeds the root of the "
+                              f"diagonal product {d[i]:.6g} x {d[jj]:.6g} at {self.at(pm, mu, j)}; a term is "
+                              "permuted, mis-scaled or of the wrong sign (its eigenvalues would read as a divergence, "
+                              "not as squeal)")
 
     def _overflow(self, out: list[str], pm: np.ndarray, mu: np.ndarray, coefficients: np.ndarray,
                   finite: np.ndarray, reach: np.ndarray, key: str) -> None:
@@ -484,3 +513,19 @@ def _vectors(mech, terms: dict, matrices: dict, n: int, key: str) -> np.ndarray:
                                  f"got shape {A.shape}", source=str(mech.path))
         rows.append(np.asarray(A.todense()).reshape(-1))
     return np.array(rows).reshape(len(rows), n)
+
+
+def _off_diagonal_pairs(matrices: list, n: int) -> tuple:
+    """The strictly upper off-diagonal pattern of the symmetric parts of ``matrices`` (sparse,
+    n x n): ``((rows, cols) of the pattern's entries, inverse (the entry of each stored
+    value, all matrices concatenated), weights (per matrix its values halved: (A + Aᵀ)/2))``."""
+    keys, weights = [], []
+    for A in matrices:
+        A = A.tocoo()
+        off = A.row != A.col
+        i, j = np.minimum(A.row[off], A.col[off]), np.maximum(A.row[off], A.col[off])
+        keys.append(i.astype(np.int64) * n + j)
+        weights.append(0.5 * np.asarray(A.data[off], dtype=np.float64))
+    allkeys = np.concatenate(keys) if keys else np.zeros(0, np.int64)
+    unique, inverse = np.unique(allkeys, return_inverse=True)
+    return (unique // n, unique % n), np.asarray(inverse).reshape(-1), weights
