@@ -278,3 +278,47 @@ def test_an_indefinite_mass_matrix_with_a_positive_diagonal_is_not_a_divergence(
     assert np.isnan(ev.max_real({"mu": np.array([0.3])})[0])
     scipy.io.mmwrite(tmp_path / "mass.mtx", scipy.sparse.csr_matrix(np.array([[1.0, 0.0], [0.0, 0.0]])))
     assert main(["cea", str(model_file), "--set", "mu=0.3", "--format", "json"]) == 0
+
+
+@pytest.mark.parametrize("args, message", [
+    (["fit", "--discover-degree", "4"], "--discover-degree takes effect only with --discover, which is not given"),
+    (["fit", "--discover-pool", "all"], "--discover-pool takes effect only with --discover"),
+    (["run", "--scheduler-timeout", "5"], "--scheduler-timeout takes effect only with --scheduler, which is not given"),
+    (["run", "--bootstrap-method", "iid", "--block-length", "5"],
+     "--block-length takes effect only with --bootstrap-method moving-block or stationary"),
+])
+def test_a_setting_without_the_option_it_belongs_to_is_one_line_not_ignored(tmp_path, capsys, args, message):
+    """``fit --discover-degree 4`` ran no discovery and ``run --bootstrap-method iid
+    --block-length 5`` resampled without blocks, neither saying that the setting was
+    ignored; now one line, exit 2, before any work (no output folder)."""
+    from modelgen.cli import main
+
+    out = tmp_path / "out"
+    assert main([*args, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+    assert not out.exists()
+
+
+def test_the_same_settings_with_their_option_or_at_their_default_are_accepted():
+    """Given with the option they belong to, the checks pass; not given, nothing is said."""
+    from click.testing import CliRunner
+
+    from modelgen.cli import cli
+
+    result = CliRunner().invoke(cli, ["fit", "--help"])
+    assert result.exit_code == 0 and "--discover-degree" in result.output
+    from modelgen.commands import options as opt
+    import click
+
+    @click.command()
+    @click.option("--discover", is_flag=True)
+    @click.option("--discover-degree", type=int, default=3)
+    def probe(discover, discover_degree):
+        opt.require_companion("discover_degree", "--discover", discover)
+
+    runner = CliRunner()
+    assert runner.invoke(probe, ["--discover", "--discover-degree", "4"]).exit_code == 0
+    assert runner.invoke(probe, []).exit_code == 0
+    refused = runner.invoke(probe, ["--discover-degree", "4"])
+    assert refused.exit_code != 0 and "takes effect only with --discover" in str(refused.exception)

@@ -88,6 +88,7 @@ def command(data, profile, model, out, columns, jobs, refine, strategy, discover
     column_map = parse_column_mapping(columns)
     reading = read_options(contact, max_gap, force_offset)
     settings = {"pool": discover_pool, "consistency": discover_consistency}
+    _require_discover(discover)
     if discover:
         from ..identify.discovery import DiscoveryOptions
 
@@ -118,6 +119,13 @@ def command(data, profile, model, out, columns, jobs, refine, strategy, discover
 
 #: applications per task of the fit (the unit of its progress)
 FIT_CHUNK = 16
+
+
+def _require_discover(discover: bool) -> None:
+    """A ``--discover-*`` setting given on the command line without ``--discover`` is one line:
+    it used to be ignored without a word (``--discover-degree 4`` ran no discovery)."""
+    for name in ("discover_degree", "discover_pool", "discover_consistency"):
+        opt.require_companion(name, "--discover", discover)
 
 
 def _fit(source, column_map, reading, model_obj, jobs, options, discover, discover_degree, settings, folder,

@@ -232,3 +232,19 @@ def fit_strategies() -> list[str]:
     from ..identify.fit import STRATEGIES
 
     return ["auto", *STRATEGIES]
+
+
+def require_companion(name: str, companion: str, present: bool, why: str = "") -> None:
+    """A ``--name`` given on the command line that takes effect only with ``companion`` (not
+    ``present``) is one line: such a setting used to be ignored without a word. ``name``:
+    the parameter's name in the command (``scheduler_timeout``)."""
+    import click
+
+    from ..errors import UserError
+
+    if present:
+        return
+    if click.get_current_context().get_parameter_source(name) == click.core.ParameterSource.COMMANDLINE:
+        option = "--" + name.replace("_", "-")
+        raise UserError(f"{option} takes effect only with {companion}, which is not given{why}: "
+                        f"add it or leave {option} out")

@@ -106,6 +106,9 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
 
     # every argument is checked before any work: options, models, columns, output folder, scheduler
     names = opt.parse_models(models)
+    opt.require_companion("scheduler_timeout", "--scheduler", scheduler is not None)
+    opt.require_companion("block_length", "--bootstrap-method moving-block or stationary", bootstrap_method != "iid",
+                          " (iid resampling has no blocks)")
     alpha_levels = opt.parse_alphas(alphas)
     address = opt.scheduler_address(scheduler)
     column_map = parse_column_mapping(columns) or None
