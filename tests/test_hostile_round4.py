@@ -322,3 +322,17 @@ def test_the_same_settings_with_their_option_or_at_their_default_are_accepted():
     assert runner.invoke(probe, []).exit_code == 0
     refused = runner.invoke(probe, ["--discover-degree", "4"])
     assert refused.exit_code != 0 and "takes effect only with --discover" in str(refused.exception)
+
+
+def test_a_contact_vector_of_the_wrong_length_is_refused_also_when_the_law_does_not_use_it(tmp_path, capsys):
+    """docs/model-files.md: "size mismatches ... are one-line errors". With a Coulomb law
+    (nothing coupled) the contact rows were never read, and an ``e1`` of length 3 in the
+    2-DOF model passed without a word; the same file with a dynamic law was refused."""
+    from modelgen.cli import main
+
+    model_file = _fe_with_undeclared_coulomb(tmp_path)
+    np.save(tmp_path / "e1.npy", np.ones((1, 3)))
+    capsys.readouterr()
+    assert main(["cea", str(model_file), "--set", "mu=0.3"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "key 'contact.v_r.velocity': 'e1' must be a vector of length 2" in err[0]

@@ -103,6 +103,7 @@ class MatrixSystem:
         self.law_rows = np.array([index[name] for name in spec.law.parameters], dtype=int)
         self.matrices = _read_all(mech)
         self.n = _dimension(mech, self.matrices)
+        _vector_shapes(mech, self.matrices, self.n)
         self.scalars = ScalarFunctions(mech)
         self.coupled = bool(law_is_coupled(spec.law))
         positive = {c.tree[1] for c in list(mech.validity) + list(spec.law.validity)
@@ -501,6 +502,19 @@ def _dimension(mech, matrices) -> int:
                 raise ModelFileError(f"key 'assembly.{key}': matrix {name!r} is {shape[0]} x {shape[1]} but "
                                      f"{first!r} is {n} x {n}", source=str(mech.path))
     return n
+
+
+def _vector_shapes(mech, matrices: dict, n: int) -> None:
+    """Every vector the mechanics file names (contact perturbations, the friction force) has
+    the model's length, whether or not the law uses it: a Coulomb law (nothing coupled) used
+    to take an ``e1`` of length 3 in a 2-DOF model without a word."""
+    for q, contact in mech.contact.items():
+        for part in ("displacement", "velocity"):
+            expression = getattr(contact, part)
+            if expression:
+                _vectors(mech, expression.terms, matrices, n, f"contact.{q}.{part}")
+    if getattr(mech, "force", None) is not None:
+        _vectors(mech, mech.force.terms, matrices, n, "friction.force")
 
 
 def _vectors(mech, terms: dict, matrices: dict, n: int, key: str) -> np.ndarray:
