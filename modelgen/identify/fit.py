@@ -267,12 +267,16 @@ def _visited_inputs(law: PreparedLaw, signals: Signals) -> dict:
 
 def _fitted_coefficient(est: Estimator, law: PreparedLaw):
     """The fitted coefficient along the application (the trace's simulated coefficient
-    output), or None without a trace."""
+    output), or None without a trace. Where the fit left samples out because the law's
+    output is not defined there (``n_undefined``: a hold's ``log(v_r)``), the trace is not
+    finite exactly there (a fit whose law is not finite elsewhere has failed), and those
+    samples are not judged."""
     trace = est.trace_ or {}
     simulated = trace.get("simulated") or {}
     for name, (_, expr) in (getattr(law.law, "outputs", None) or {}).items():
         if name in simulated and str(expr) == law.coefficient:
-            return simulated[name]
+            values = np.asarray(simulated[name], dtype=np.float64)
+            return values[np.isfinite(values)] if est.diagnostics_.get("n_undefined") else values
     return None
 
 
