@@ -160,12 +160,15 @@ def exit_now(status: int) -> None:
     temporary folders), then stdout and stderr are flushed. Skipped is the interpreter's
     teardown: freeing every module's objects one by one (the procedure's arrays, the
     derivations, the caches of sympy, NumPy and pyarrow), which cost a warm study 0.3-1 s
-    and writes nothing. Only for a finished command line; :func:`main` itself returns."""
+    and writes nothing. Only for a finished command line, and not under a profiler or a
+    tracer; :func:`main` itself returns."""
     import atexit
     import os
 
     shutdown = getattr(threading, "_shutdown", None)
-    if shutdown is None:                         # an interpreter without the hook: the usual exit
+    # an interpreter without the hook, or a profiler or tracer (``python -m cProfile -m
+    # modelgen``, a debugger) that writes its results after the command returns: the usual exit
+    if shutdown is None or sys.getprofile() is not None or sys.gettrace() is not None:
         sys.exit(status)
     shutdown()
     atexit._run_exitfuncs()

@@ -8,6 +8,8 @@ checked against what the docs promise and against values computed here the plain
 """
 
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import pytest
 
 import modelgen
@@ -336,3 +338,15 @@ def test_a_contact_vector_of_the_wrong_length_is_refused_also_when_the_law_does_
     assert main(["cea", str(model_file), "--set", "mu=0.3"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "key 'contact.v_r.velocity': 'e1' must be a vector of length 2" in err[0]
+
+
+@settings(max_examples=200, deadline=None)
+@given(x=st.lists(st.sampled_from([0.0, 1.0, 2.5, -3.0, 7.0]) | st.floats(-1e3, 1e3), min_size=1, max_size=80))
+def test_visited_quantile_samples_are_those_of_a_stable_sort(x):
+    """The samples the every-law check takes at the inputs' 1st/99th percentiles are found
+    by partition, the same ones a stable argsort gives (ties included)."""
+    from modelgen.identify.fit import VISITED_QUANTILES, _stable_order_statistics
+
+    a = np.asarray(x, dtype=np.float64)
+    ranks = [int(q * (a.size - 1)) for q in (*VISITED_QUANTILES, 0.0, 0.5, 1.0)]
+    assert _stable_order_statistics(a, ranks) == [int(i) for i in np.argsort(a, kind="stable")[ranks]]

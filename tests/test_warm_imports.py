@@ -103,3 +103,17 @@ def test_python_m_modelgen_keeps_its_exit_status(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "modelgen", "run", "--seed", "-1"], capture_output=True, text=True,
                          cwd=tmp_path)
     assert bad.returncode == 2 and "--seed" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_a_profiled_command_line_writes_its_profile(tmp_path):
+    """``python -m cProfile -o FILE -m modelgen ...`` writes FILE after the command returns:
+    under a profiler (or a tracer) the command line ends by the usual exit, not by
+    :func:`modelgen.cli.exit_now`, whose skipped teardown would lose it."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "run.prof"
+    done = subprocess.run([sys.executable, "-m", "cProfile", "-o", str(out), "-m", "modelgen", "--help"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert out.is_file() and out.stat().st_size > 0

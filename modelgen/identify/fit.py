@@ -258,10 +258,21 @@ def _visited_inputs(law: PreparedLaw, signals: Signals) -> dict:
     rows = np.flatnonzero(np.all([np.isfinite(r) for r in raws.values()], axis=0)) if raws else np.array([], int)
     if rows.size:
         picks = []
+        ranks = [int(q * (rows.size - 1)) for q in VISITED_QUANTILES]
         for raw in raws.values():
-            order = np.argsort(raw[rows], kind="stable")
-            picks += [rows[order[int(q * (rows.size - 1))]] for q in VISITED_QUANTILES]
+            picks += [rows[i] for i in _stable_order_statistics(raw[rows], ranks)]
         out = {name: np.concatenate([out[name], raws[name][picks]]) for name in out}
+    return out
+
+
+def _stable_order_statistics(x: np.ndarray, ranks: list[int]) -> list[int]:
+    """The indices ``np.argsort(x, kind="stable")[ranks]`` without sorting ``x`` (n,):
+    the value of each rank by partition, then among the samples equal to it the one whose
+    place in index order is the rank less the count of smaller samples."""
+    values = np.partition(x, ranks)[ranks]
+    out = []
+    for rank, value in zip(ranks, values):
+        out.append(int(np.flatnonzero(x == value)[rank - int(np.count_nonzero(x < value))]))
     return out
 
 
