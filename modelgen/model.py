@@ -184,9 +184,10 @@ def cache_path(spec: ModelSpec) -> Path:
     from .symbolic import derive as symbolic
     from .symbolic import expressions, similarity
     from .symbolic import spec as spec_module
+    from .symbolic import steady_start
 
     code = staleness.inputs_hash((Path(m.__file__).name, Path(m.__file__))
-                                 for m in (symbolic, expressions, spec_module, similarity))
+                                 for m in (symbolic, expressions, spec_module, similarity, steady_start))
     key = (f"{spec.name}-{spec.hash[:16]}-v{symbolic.SYMBOLIC_VERSION}-{code[:12]}"
            f"-sympy{sympy.__version__}.pickle")
     return paths.cache_dir() / "symbolic" / key

@@ -66,3 +66,59 @@ def test_a_law_not_finite_at_its_defaults_is_refused_at_load_in_one_line(tmp_pat
     assert "loglaw.toml: key 'states.mu.rate': the steady state is not finite at the default parameters" in text
     assert "\n" not in text
     assert main(["docs", str(path), "--out", str(tmp_path / "docs")]) == 2
+
+
+EXP_LAW = """
+[law]
+name = "explaw"
+inputs = ["F_n"]
+coefficient = "mu"
+
+[parameters]
+alpha = {{ default = 2.0, unit = "1/s", description = "rate scale" }}
+F_ref = {{ default = 5.0, unit = "N", description = "reference load" }}
+
+[states.mu]
+unit = "-"
+description = "coefficient of friction"
+rate = "{rate}"
+
+[measured]
+mu = "mu"
+"""
+
+
+@pytest.mark.parametrize("rate", ["-alpha*exp(10*mu)", "-alpha*exp(mu)", "-alpha*exp(mu - F_n/F_ref)"])
+def test_an_asymptote_is_not_a_steady_state(tmp_path, rate, capsys):
+    """``exp(mu)`` only tends to zero as ``mu -> -inf``: Newton's residual falls below any
+    tolerance (``-2 exp(10 mu)`` is 2e-13 at ``mu = -2.99``) while the state runs away. It used
+    to load with that ``mu`` as the steady state (and a finite max Re); it is refused at load,
+    naming the file and the state's rate."""
+    (tmp_path / "explaw.toml").write_text(EXP_LAW.format(rate=rate))
+    path = tmp_path / "m.toml"
+    path.write_text('[model]\nname = "hoffmann_explaw"\nmechanics = "hoffmann.toml"\nfriction = "explaw.toml"\n')
+    with pytest.raises(ModelFileError) as info:
+        modelgen.load_model(path).evaluator("reference")
+    text = str(info.value)
+    assert "explaw.toml: key 'states.mu.rate': the steady state is not finite at the default parameters" in text
+    assert "asymptote" in text and "\n" not in text
+    capsys.readouterr()
+    assert main(["docs", str(path), "--out", str(tmp_path / "docs")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "explaw.toml" in err and "states.mu.rate" in err
+
+
+def test_is_root_tells_a_root_from_an_asymptote():
+    from modelgen.symbolic.steady_start import is_root
+
+    f = lambda x: np.array([-2 * np.exp(10 * x[0])])              # noqa: E731
+    J = lambda x: np.array([[-20 * np.exp(10 * x[0])]])           # noqa: E731
+    assert not is_root(f, J, np.array([-3.0]))                    # residual 2e-13, step 0.1
+    g = lambda x: np.array([x[0] ** 2 - 2.0, x[1] - x[0]])        # noqa: E731
+    G = lambda x: np.array([[2 * x[0], 0.0], [-1.0, 1.0]])        # noqa: E731
+    r = np.sqrt(2.0)
+    assert is_root(g, G, np.array([r, r]))
+    assert not is_root(g, G, np.array([r + 1e-3, r]))             # a step of 3.5e-4 is left
+    h = lambda x: np.array([x[0] ** 2])                           # noqa: E731  double root: singular
+    H = lambda x: np.array([[2 * x[0]]])                          # noqa: E731
+    assert not is_root(h, H, np.array([0.0]))

@@ -14,7 +14,9 @@ the model is derived, and serves as the guess:
    coordinates, hence the contact quantities; the law's rates solved for its states at
    those inputs (from a few starts); then Newton on the whole residual from there.
 
-When neither gives a finite, converged steady state at the defaults, the model is
+When neither gives a finite, converged steady state at the defaults — a root, where the
+Jacobian is nonsingular and the full Newton step vanishes, not an asymptote such as
+``exp(mu) -> 0`` as ``mu -> -inf`` (:func:`is_root`) — the model is
 refused at load (:func:`default_steady_state` returns the reason).
 """
 
@@ -24,7 +26,11 @@ import numpy as np
 import sympy as sp
 
 TOLERANCE = 1e-9
+STEP_TOLERANCE = 1e-6   # a root: the full Newton step there is below this, relative to 1 + max|x|
+CONDITION_LIMIT = 1e12  # ... and the Jacobian's condition number below this
 STATE_STARTS = (1.0, 0.5, 0.1, 10.0, 0.0)
+ASYMPTOTE = ("Newton runs along an asymptote, not to a root: the residual only tends to zero while the "
+             "state runs away, the full Newton step does not shrink or the Jacobian is singular there")
 
 
 def _functions(rows, unknowns):
@@ -84,6 +90,37 @@ def _newton(rows, unknowns, start) -> np.ndarray | None:
     return x if np.max(np.abs(r)) <= TOLERANCE * scale else None
 
 
+def is_root(f, J, x) -> bool:
+    """Whether ``x`` (where the residual is already small) is a root and not an asymptote.
+
+    A rate like ``exp(mu)`` decays towards zero only as ``mu -> -inf``: its residual gets as
+    small as any tolerance while ``x`` runs away. At a simple root the Jacobian is nonsingular
+    and the full Newton step is of the order of the residual over the Jacobian (tiny); along an
+    asymptote the Jacobian decays with the residual and the step stays of order one.
+    """
+    if not np.all(np.isfinite(x)):
+        return False
+    with np.errstate(all="ignore"):
+        jac = J(x)
+        if not np.all(np.isfinite(jac)):
+            return False
+        if jac.size and np.linalg.cond(jac) > CONDITION_LIMIT:
+            return False
+        step = np.linalg.lstsq(jac, -f(x), rcond=None)[0] if jac.size else np.empty(0)
+    return bool(np.all(np.abs(step) <= STEP_TOLERANCE * (1.0 + np.max(np.abs(x), initial=0.0))))
+
+
+def _root(rows, unknowns, start) -> tuple[np.ndarray | None, bool]:
+    """``(root, asymptote)``: Newton's root of ``rows`` from ``start`` when it passes
+    :func:`is_root`; ``(None, True)`` when Newton converged to an asymptote."""
+    x = _newton(rows, unknowns, start)
+    if x is None or not unknowns:
+        return x, False
+    if is_root(*_functions(rows, unknowns), x):
+        return x, False
+    return None, True
+
+
 def default_steady_state(residual: sp.Matrix, unknowns, defaults: dict, linear_guess: dict, n_mechanics: int,
                          frictionless: sp.Matrix) -> tuple[dict | None, str, bool]:
     """``(steady state at the defaults {unknown: float}, "", from_linear_guess)``, or
@@ -102,8 +139,9 @@ def default_steady_state(residual: sp.Matrix, unknowns, defaults: dict, linear_g
         start = np.array([complex(sp.N(v)).real if not sp.sympify(v).free_symbols else np.nan for v in start])
     except (TypeError, ValueError):
         start = np.full(len(unknowns), np.nan)
+    asymptote = False
     if np.all(np.isfinite(start)):
-        x = _newton(at, unknowns, start)
+        x, asymptote = _root(at, unknowns, start)
         if x is not None:
             return dict(zip(unknowns, x)), "", True
     mech, law = unknowns[:n_mechanics], unknowns[n_mechanics:]
@@ -112,11 +150,14 @@ def default_steady_state(residual: sp.Matrix, unknowns, defaults: dict, linear_g
         return None, "the mechanics without friction have no steady state at the default parameters", False
     law_rows = at[n_mechanics:, :].xreplace(dict(zip(mech, rest)))
     for value in STATE_STARTS:
-        states = _newton(law_rows, law, np.full(len(law), value))
+        states, away = _root(law_rows, law, np.full(len(law), value))
+        asymptote |= away
         if states is None:
             continue
-        x = _newton(at, unknowns, np.concatenate([rest, states]))
+        x, away = _root(at, unknowns, np.concatenate([rest, states]))
+        asymptote |= away
         if x is not None:
             return dict(zip(unknowns, x)), "", False
-    return None, ("the steady state is not finite at the default parameters (Newton from the mechanics at rest "
-                  "and the law's states there does not converge to a finite value)"), False
+    why = ASYMPTOTE if asymptote else ("Newton from the mechanics at rest and the law's states there does not "
+                                       "converge to a finite value")
+    return None, f"the steady state is not finite at the default parameters ({why})", False
