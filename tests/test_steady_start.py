@@ -122,3 +122,62 @@ def test_is_root_tells_a_root_from_an_asymptote():
     h = lambda x: np.array([x[0] ** 2])                           # noqa: E731  double root: singular
     H = lambda x: np.array([[2 * x[0]]])                          # noqa: E731
     assert not is_root(h, H, np.array([0.0]))
+
+
+LINEAR_LAW = """
+[law]
+name = "linlaw"
+inputs = ["v_r"]
+coefficient = "{coefficient}"
+
+[parameters]
+alpha = {{ default = 2.0, unit = "1/s", description = "relaxation rate" }}
+mu0 = {{ default = {mu0}, unit = "-", description = "level at rest" }}
+c = {{ default = 0.02, unit = "s/m", description = "speed slope" }}
+{states}
+[measured]
+{measured} = "mu"
+v_r = "velocity"
+"""
+STATE = '\n[states.mu]\nunit = "-"\ndescription = "coefficient of friction"\nrate = "-alpha*(mu - mu0 - c*v_r)"\n'
+
+
+def _linear(folder, mu0, algebraic=False, defaults=""):
+    coefficient = "mu0 + c*v_r + 0*alpha" if algebraic else "mu"
+    (folder / "linlaw.toml").write_text(LINEAR_LAW.format(coefficient=coefficient, mu0=mu0,
+                                                          states="" if algebraic else STATE,
+                                                          measured="coefficient" if algebraic else "mu"))
+    path = folder / "m.toml"
+    path.write_text('[model]\nname = "hoffmann_linlaw"\nmechanics = "hoffmann.toml"\nfriction = "linlaw.toml"\n'
+                    + defaults)
+    return path
+
+
+@pytest.mark.parametrize("mu0, algebraic, shown", [(-0.1, False, "-0.08"), (2.5, False, "2.52"),
+                                                   (-0.1, True, "-0.08"), (2.5, True, "2.52")])
+def test_a_steady_coefficient_outside_the_physical_range_at_the_defaults_is_refused(tmp_path, mu0, algebraic,
+                                                                                   shown, capsys):
+    """mu = mu0 + c*v_r at the Hoffmann operating point v_r = v_belt = 1: -0.08 (negative) or
+    2.52 (above the reader's 2). Such a law, with or without a state and without an
+    [admissible] table, used to load and run; it is refused at load in one line naming the
+    law file, the value and where it is taken."""
+    path = _linear(tmp_path, mu0, algebraic)
+    with pytest.raises(ModelFileError) as info:
+        modelgen.load_model(path).evaluator("reference")
+    text = str(info.value)
+    assert text.startswith(f"{tmp_path / 'linlaw.toml'}: key 'law.coefficient': the steady coefficient of friction "
+                           f"is {shown} at the steady state of 'hoffmann_linlaw' at the default parameters "
+                           "(operating point v_r = 1), outside [0, 2]"), text
+    capsys.readouterr()
+    assert main(["docs", str(path), "--out", str(tmp_path / "docs")]) == 2
+    assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_the_physical_range_is_judged_at_the_model_defaults_only(tmp_path):
+    """The composed file's [defaults] are the model's defaults (mu0 = 0.3 repairs the law's
+    -0.1); values given later (``--set``, a fit) are not judged at load but by the fit-time
+    checks, and the evaluators take them as they are."""
+    model = modelgen.load_model(_linear(tmp_path, -0.1, defaults="[defaults]\nmu0 = 0.3\n"))
+    ev = model.evaluator("reference")
+    eq = ev.equilibrium({"mu0": np.array([0.3, -0.5])})
+    assert np.allclose(eq["mu"], [0.32, -0.48], rtol=0, atol=1e-12)

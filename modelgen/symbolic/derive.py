@@ -336,6 +336,7 @@ def _derive(spec: ModelSpec) -> SymbolicModel:
     d.validity_conditions()
     d.steady_state()
     d.linearisation()
+    d.steady_coefficient()
     return d.result()
 
 
@@ -493,8 +494,9 @@ class _Derivation:
             self.chain = []
             frictionless = _frictionless(self.mech, self.mech_expr, self.contact, self.positive, self.back,
                                          self.placeholder, self.at_rest, to_eq)
-            self.guess = _default_guess(self.spec, self.where, self.residual, self.eq_syms, self.at_defaults,
-                                        len(self.coords) + len(self.algebraic), frictionless, self.fstates)
+            self.guess, self.steady_defaults = _default_guess(self.spec, self.where, self.residual, self.eq_syms,
+                                                              self.at_defaults, len(self.coords) + len(self.algebraic),
+                                                              frictionless, self.fstates)
         self.validity = self.conditions + extra
 
     # ------------------------------------------------------------------ linearisation
@@ -512,6 +514,38 @@ class _Derivation:
         self.coupling = self._coupling()
         _check_at_defaults(self.where, self.at_defaults, self.equilibrium, self.eq_syms, self.mad, self.validity,
                            (self.M, self.D, self.K), self.A, len(self.coords))
+
+    def steady_coefficient(self) -> None:
+        """The coefficient of friction at the steady state at the default parameters is finite
+        and within the law's coefficient range (``[fit] ranges coefficient``, else [0, 2]),
+        whatever the law file declares; a steady state that violates a validity condition
+        at the defaults is left to the evaluators (NaN with the reason)."""
+        from .spec import COEFFICIENT_KEY, COEFFICIENT_RANGE
+
+        if self.equilibrium is not None:
+            values = {s: _number(self.equilibrium[s], self.at_defaults) for s in self.eq_syms}
+            if any(v is None or _bad(v) for v in values.values()):
+                return
+            values = {s: sp.Float(v.real) for s, v in values.items()}
+        else:
+            values = {s: sp.Float(v) for s, v in self.steady_defaults.items()}
+        values.update(self.at_defaults)
+        if _violated(self.validity, values):
+            return
+        value = _number(self.coefficient.subs(self.sub_eq), values)
+        lo, hi = self.law.fit.ranges.get(COEFFICIENT_KEY, COEFFICIENT_RANGE)
+        if value is None or (not _bad(value) and lo <= value.real <= hi):
+            return
+        shown = _bad(value) or f"{value.real:.6g}"
+        inputs = {str(x) for x in self.law_obj.inputs}
+        point = [(name, _number(expr.subs(self.sub_eq), values)) for name, expr in self.contact.items()
+                 if name in inputs]
+        point = ", ".join(f"{name} = {v.real:.6g}" for name, v in point if v is not None and not _bad(v))
+        where = f"at the steady state of {self.spec.name!r} at the default parameters" + \
+            (f" (operating point {point})" if point else "")
+        raise _fail((self.where.law, "law.coefficient"),
+                    f"the steady coefficient of friction is {shown} {where}, outside [{lo:g}, {hi:g}] where a "
+                    "coefficient of friction lies")
 
     def _coupling(self) -> dict:
         mech, sub_eq, fstates = self.mech, self.sub_eq, self.fstates
@@ -927,12 +961,13 @@ def _frictionless(mech, mech_expr, contact, positive, back, placeholder, at_rest
     return sp.Matrix([r.subs(placeholder, 0).subs(back).subs(at_rest).subs(to_eq) for r in rows])
 
 
-def _default_guess(spec, where, residual, eq_syms, at_defaults, n_mechanics, frictionless, fstates) -> dict:
+def _default_guess(spec, where, residual, eq_syms, at_defaults, n_mechanics, frictionless,
+                   fstates) -> tuple[dict, dict]:
     """Newton's start for every parameter set: the residual's linearisation at zero where
     Newton converges from it at the defaults, else the steady state at the defaults found
     from the model's operating point (:mod:`.steady_start`). A model whose steady state is
     not finite at its defaults is refused here, at load, naming the law's rate (or
-    coefficient)."""
+    coefficient). Returns ``(guess, steady state at the defaults {symbol: float})``."""
     from .steady_start import default_steady_state
 
     linear = _linear_guess(residual, eq_syms)
@@ -941,7 +976,8 @@ def _default_guess(spec, where, residual, eq_syms, at_defaults, n_mechanics, fri
     if found is None:
         key = where.of(fstates[0]) if fstates else (where.law, "law.coefficient")
         raise _fail(key, why)
-    return linear if from_linear else {symbol: sp.Float(value) for symbol, value in found.items()}
+    guess = linear if from_linear else {symbol: sp.Float(value) for symbol, value in found.items()}
+    return guess, found
 
 
 def _linear_guess(residual: sp.Matrix, unknowns) -> dict:
