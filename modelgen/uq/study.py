@@ -242,6 +242,7 @@ def _analyse(model, records: list[AppRecord], opts: StudyOptions, s, step) -> Mo
     ids = np.array([r.application for r in records], dtype=np.int64)
     values = _grid_max_real(model_flat, ids, idx, grid, step)
     nominal = _mark_invalid_steady_states(law, records, values, raw, scale, ids, ok, grid.peak, names, step)
+    nominal = _mark_unphysical_coefficients(model, records, nominal, values, raw, scale, grid.peak, step)
     nominal = _mark_unstable_laws(law, records, nominal, values, raw, scale, grid.peak, names, step)
     lower, upper = _bounding_curves(grid, values, nominal)
     params_model = _nominal_model_parameters(model_flat, names, idx, P, grid.peak, nominal)
@@ -337,6 +338,39 @@ def _nominal_model_parameters(model_flat: dict, names: tuple[str, ...], idx: np.
             params_model[k][idx] = peak_model_all[k]
         params_model[k][~np.isfinite(nominal)] = np.nan
     return params_model
+
+
+def _mark_unphysical_coefficients(model, records, nominal, values, raw, scale, peak, step) -> np.ndarray:
+    """An application whose fitted law (nominal parameters, in model units) gives a steady
+    coefficient of friction at the model's operating point that is not finite or outside the
+    law's coefficient range (``[fit] ranges coefficient``, else [0, 2]) is ``inadmissible``
+    with the value, never evaluated as a brake: its max Re is left out (NaN). Every law
+    (with or without states; a bare-parameter coefficient outside the range never gets here,
+    :func:`_mark_outside_region`), on stability steps with an equation model's evaluator
+    (matrix models evaluate the law at its own contact values). Returns the nominal max Re
+    with those applications NaN."""
+    from ..identify.admissible import coefficient_range
+    from .operating import steady_coefficient
+
+    law = law_of(model)
+    names = tuple(str(p) for p in law.params)
+    evaluator = getattr(step, "evaluator", None)
+    check = np.flatnonzero(np.isfinite(nominal))
+    if not check.size or not hasattr(evaluator, "equilibrium"):
+        return nominal
+    params = _model_units(law, {k: raw[check][:, peak, j] for j, k in enumerate(names)}, scale[check])
+    with np.errstate(all="ignore"):
+        mu0 = steady_coefficient(model, params, evaluator)
+    lo, hi = coefficient_range(law)
+    bad = ~(np.isfinite(mu0) & (mu0 >= lo) & (mu0 <= hi))
+    for i, value, m in zip(check[bad], mu0[bad], nominal[check[bad]]):
+        records[i].status, records[i].borrowed = "inadmissible", ()
+        records[i].reason = (f"the fitted law's steady coefficient of friction at the model's operating point is "
+                             f"{value:.4g}, outside [{lo:g}, {hi:g}] (max Re {m:+.3g} 1/s): not evaluated as a brake")
+    out = nominal.copy()
+    out[check[bad]] = np.nan
+    values[check[bad]] = np.nan
+    return out
 
 
 def _mark_unstable_laws(law, records, nominal, values, raw, scale, peak, names, step) -> np.ndarray:
