@@ -215,6 +215,8 @@ def _echo_results(summary: dict, out_dir, seconds: float) -> None:
                        "(each application's identification uncertainty as a probability of stability; "
                        "this sequence of applications only, model error not in it)"
                        + (f"; {given_data['misfit_note']}" if given_data.get("misfit_note") else ""))
+        if (r.get("p_stable_agreement") or {}).get("sentence"):
+            click.echo(f"{name}: {r['p_stable_agreement']['sentence']}")
         if fit.get("sentence"):
             click.echo(f"{name}: {fit['sentence']}")
     if summary["data"].get("synthetic"):

@@ -103,6 +103,9 @@ def _checks(ms, index: int, options, stages: Stages) -> None:
                                                          options.identification_draws)
                 ms.summary["pooling"].update(entry)
                 ms.columns.update(columns)
+    from .agreement import compare
+
+    ms.summary["p_stable_agreement"] = compare(ms.summary, ms.columns.get("p_stable_given_data"))
 
 
 def _sweeps(studies: dict, name: str, sim, frozen: Frozen,
