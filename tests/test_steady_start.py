@@ -181,3 +181,19 @@ def test_the_physical_range_is_judged_at_the_model_defaults_only(tmp_path):
     ev = model.evaluator("reference")
     eq = ev.equilibrium({"mu0": np.array([0.3, -0.5])})
     assert np.allclose(eq["mu"], [0.32, -0.48], rtol=0, atol=1e-12)
+
+
+def test_a_badly_scaled_root_is_a_root():
+    """The root test is independent of units: an equation in N/m (1e9) beside one in the
+    coefficient of friction (1e-3) is a nonsingular system, its root a root."""
+    from modelgen.symbolic.steady_start import is_root
+
+    def f(x):
+        return np.array([1e9 * (x[0] - 1e-3) + 1e6 * x[1], 1e-3 * (x[1] - 0.4)])
+
+    def J(x):
+        return np.array([[1e9, 1e6], [0.0, 1e-3]])
+
+    root = np.array([1e-3 - 1e-3 * 0.4, 0.4])
+    assert np.linalg.cond(J(root)) > 1e12          # the raw condition number would refuse it
+    assert is_root(f, J, root)

@@ -27,7 +27,7 @@ import sympy as sp
 
 TOLERANCE = 1e-9
 STEP_TOLERANCE = 1e-6   # a root: the full Newton step there is below this, relative to 1 + max|x|
-CONDITION_LIMIT = 1e12  # ... and the Jacobian's condition number below this
+CONDITION_LIMIT = 1e12  # ... and the Jacobian's condition number (rows and columns equilibrated) below this
 STATE_STARTS = (1.0, 0.5, 0.1, 10.0, 0.0)
 ASYMPTOTE = ("Newton runs along an asymptote, not to a root: the residual only tends to zero while the "
              "state runs away, the full Newton step does not shrink or the Jacobian is singular there")
@@ -104,10 +104,25 @@ def is_root(f, J, x) -> bool:
         jac = J(x)
         if not np.all(np.isfinite(jac)):
             return False
-        if jac.size and np.linalg.cond(jac) > CONDITION_LIMIT:
+        if jac.size and _equilibrated_condition(jac) > CONDITION_LIMIT:
             return False
         step = np.linalg.lstsq(jac, -f(x), rcond=None)[0] if jac.size else np.empty(0)
     return bool(np.all(np.abs(step) <= STEP_TOLERANCE * (1.0 + np.max(np.abs(x), initial=0.0))))
+
+
+def _equilibrated_condition(jac: np.ndarray) -> float:
+    """The condition number of ``jac`` with its rows, then its columns, scaled to a largest
+    entry of 1: independent of the units of the equations and unknowns (a stiffness of 1e9
+    N/m beside a coefficient of friction does not make a Jacobian singular); inf when a row
+    or column is zero."""
+    rows = np.max(np.abs(jac), axis=1, keepdims=True)
+    if not np.all(rows > 0):
+        return np.inf
+    scaled = jac / rows
+    cols = np.max(np.abs(scaled), axis=0, keepdims=True)
+    if not np.all(cols > 0):
+        return np.inf
+    return float(np.linalg.cond(scaled / cols))
 
 
 def _root(rows, unknowns, start) -> tuple[np.ndarray | None, bool]:
