@@ -64,7 +64,7 @@ def test_an_application_whose_steady_coefficient_at_the_operating_point_leaves_0
     nominal = step.max_real(params)
     assert np.all(np.isfinite(nominal)) and nominal[1] > 1.0    # the model would count it as squeal
     values = nominal[:, None].copy()
-    out = study._mark_unphysical_coefficients(model, records, nominal, values, raw, np.ones(3), 0, step)
+    out = study._mark_unphysical_coefficients(model, records, nominal, values, params, np.arange(3), 0, step)
     assert records[0].status == "ok" and out[0] == nominal[0]
     for i, shown in ((1, "2.845"), (2, "-0.1")):
         assert records[i].status == "inadmissible" and np.isnan(out[i]) and np.isnan(values[i, 0])
@@ -82,7 +82,27 @@ def test_the_shipped_law_with_states_passes_at_its_defaults():
     raw = np.array([[[model.parameters[k] for k in names]]])
     records = [AppRecord(model.name, 1, "ok", "", params={k: model.parameters[k] for k in names})]
     step = study._EvaluatorStep(model.evaluator("reference"), "reference")
-    nominal = step.max_real({k: raw[:, 0, j] for j, k in enumerate(names)})
-    out = study._mark_unphysical_coefficients(model, records, nominal, nominal[:, None].copy(), raw, np.ones(1), 0,
-                                              step)
+    params = {k: raw[:, 0, j] for j, k in enumerate(names)}
+    nominal = step.max_real(params)
+    out = study._mark_unphysical_coefficients(model, records, nominal, nominal[:, None].copy(), params, np.arange(1),
+                                              0, step)
     assert records[0].status == "ok" and out[0] == nominal[0]
+
+
+def test_the_nominal_grid_point_is_the_one_judged(tmp_path):
+    """With P = 2 grid points per application (the peak second), the check reads each
+    application's peak point of the flattened model-unit parameters, not its neighbour's."""
+    from modelgen.uq import study
+    from modelgen.uq.tasks import AppRecord
+
+    model = _model(tmp_path)
+    fine, wild = [2.0, 0.2, 0.02], [2.0, 0.285, 0.064]
+    flat = np.array([wild, fine, fine, wild])              # app 1: (wild, fine*), app 2: (fine, wild*)
+    params = {k: flat[:, j] for j, k in enumerate(("alpha", "mu0", "c"))}
+    records = [AppRecord(model.name, i + 1, "ok", "") for i in range(2)]
+    step = study._EvaluatorStep(model.evaluator("reference"), "reference")
+    values = step.max_real(params).reshape(2, 2)
+    nominal = values[:, 1].copy()
+    out = study._mark_unphysical_coefficients(model, records, nominal, values, params, np.arange(2), 1, step)
+    assert [r.status for r in records] == ["ok", "inadmissible"]
+    assert out[0] == nominal[0] and np.isnan(out[1]) and "2.845" in records[1].reason

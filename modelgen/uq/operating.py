@@ -170,8 +170,20 @@ def steady_coefficient(model, params: dict, evaluator=None) -> np.ndarray:
     one built for this call; none is needed for a law whose coefficient is a bare
     parameter). The coefficient expression of the law file is evaluated at the steady
     state of the model (its states there, and its inputs at the mechanics'
-    ``[operating_point]``); NaN where the steady state is invalid.
+    ``[operating_point]``); NaN where the steady state is invalid. A mechanics without an
+    operating point for the law's inputs is refused (UserError).
     """
+    value = coefficient_at_operating_point(model, params, evaluator)
+    if value is None:
+        raise UserError(f"mechanics of {model.name!r} declares no [operating_point] for the law's inputs: the "
+                        "steady coefficient of friction cannot be evaluated (docs/model-files.md)",
+                        source=str(model.spec.mechanics.path))
+    return value
+
+
+def coefficient_at_operating_point(model, params: dict, evaluator=None) -> np.ndarray | None:
+    """:func:`steady_coefficient`, or None where the mechanics declare no operating point for
+    the law's inputs (instead of the refusal)."""
     import sympy
 
     law = model.law
@@ -184,23 +196,20 @@ def steady_coefficient(model, params: dict, evaluator=None) -> np.ndarray:
         symbols = sorted(needed, key=lambda x: x.name)
         fn = sympy.lambdify(symbols, law.coefficient, modules="numpy")
         return np.broadcast_to(np.asarray(fn(*(values[s.name] for s in symbols)), dtype=np.float64), (n,)).copy()
+    inputs = {str(x) for x in law.inputs}
+    point = model.symbolic.operating_point
+    if inputs & names and (point is None or not inputs <= set(point)):
+        return None
     eq = (evaluator if evaluator is not None else model.evaluator()).equilibrium(params)
     namespace = dict(values)
     namespace.update({f"{k}_0": np.asarray(v, dtype=np.float64).reshape(n) for k, v in eq.items()})
     namespace.update({str(z): namespace[f"{z}_0"] for z in law.states if f"{z}_0" in namespace})
-    inputs = {str(x) for x in law.inputs}
-    if inputs & names:
-        point = model.symbolic.operating_point
-        if point is None or not inputs <= set(point):
-            raise UserError(f"mechanics of {model.name!r} declares no [operating_point] for the law's inputs: the "
-                            "steady coefficient of friction cannot be evaluated (docs/model-files.md)",
-                            source=str(model.spec.mechanics.path))
-        for name in inputs:
-            expr = point[name]
-            symbols = sorted(expr.free_symbols, key=lambda x: x.name)
-            fn = sympy.lambdify(symbols, expr, modules="numpy")
-            namespace[name] = np.broadcast_to(np.asarray(fn(*(namespace[s.name] for s in symbols)),
-                                                         dtype=np.float64), (n,))
+    for name in inputs & names:
+        expr = point[name]
+        symbols = sorted(expr.free_symbols, key=lambda x: x.name)
+        fn = sympy.lambdify(symbols, expr, modules="numpy")
+        namespace[name] = np.broadcast_to(np.asarray(fn(*(namespace[s.name] for s in symbols)),
+                                                     dtype=np.float64), (n,))
     symbols = sorted(needed, key=lambda x: x.name)
     fn = sympy.lambdify(symbols, law.coefficient, modules="numpy")
     return np.broadcast_to(np.asarray(fn(*(namespace[s.name] for s in symbols)), dtype=np.float64), (n,)).copy()

@@ -242,7 +242,7 @@ def _analyse(model, records: list[AppRecord], opts: StudyOptions, s, step) -> Mo
     ids = np.array([r.application for r in records], dtype=np.int64)
     values = _grid_max_real(model_flat, ids, idx, grid, step)
     nominal = _mark_invalid_steady_states(law, records, values, raw, scale, ids, ok, grid.peak, names, step)
-    nominal = _mark_unphysical_coefficients(model, records, nominal, values, raw, scale, grid.peak, step)
+    nominal = _mark_unphysical_coefficients(model, records, nominal, values, model_flat, idx, grid.peak, step)
     nominal = _mark_unstable_laws(law, records, nominal, values, raw, scale, grid.peak, names, step)
     lower, upper = _bounding_curves(grid, values, nominal)
     params_model = _nominal_model_parameters(model_flat, names, idx, P, grid.peak, nominal)
@@ -340,7 +340,7 @@ def _nominal_model_parameters(model_flat: dict, names: tuple[str, ...], idx: np.
     return params_model
 
 
-def _mark_unphysical_coefficients(model, records, nominal, values, raw, scale, peak, step) -> np.ndarray:
+def _mark_unphysical_coefficients(model, records, nominal, values, model_flat, idx, peak, step) -> np.ndarray:
     """An application whose fitted law (nominal parameters, in model units) gives a steady
     coefficient of friction at the model's operating point that is not finite or outside the
     law's coefficient range (``[fit] ranges coefficient``, else [0, 2]) is ``inadmissible``
@@ -349,19 +349,22 @@ def _mark_unphysical_coefficients(model, records, nominal, values, raw, scale, p
     :func:`_mark_outside_region`), on stability steps with an equation model's evaluator
     (matrix models evaluate the law at its own contact values). Returns the nominal max Re
     with those applications NaN."""
-    from ..identify.admissible import coefficient_range
-    from .operating import steady_coefficient
+    from ..symbolic.spec import COEFFICIENT_KEY, COEFFICIENT_RANGE
+    from .operating import coefficient_at_operating_point
 
-    law = law_of(model)
-    names = tuple(str(p) for p in law.params)
+    law = model.law
     evaluator = getattr(step, "evaluator", None)
     check = np.flatnonzero(np.isfinite(nominal))
     if not check.size or not hasattr(evaluator, "equilibrium"):
         return nominal
-    params = _model_units(law, {k: raw[check][:, peak, j] for j, k in enumerate(names)}, scale[check])
+    # the nominal (peak) grid point of each checked application, already in model units
+    rows = np.searchsorted(idx, check) * (values.shape[1]) + peak
+    params = {k: np.asarray(v)[rows] for k, v in model_flat.items()}
     with np.errstate(all="ignore"):
-        mu0 = steady_coefficient(model, params, evaluator)
-    lo, hi = coefficient_range(law)
+        mu0 = coefficient_at_operating_point(model, params, evaluator)
+    if mu0 is None:          # no operating point for the law's inputs: the study refuses that earlier
+        return nominal
+    lo, hi = (float(v) for v in law.fit.ranges.get(COEFFICIENT_KEY, COEFFICIENT_RANGE))  # admissible.coefficient_range
     bad = ~(np.isfinite(mu0) & (mu0 >= lo) & (mu0 <= hi))
     for i, value, m in zip(check[bad], mu0[bad], nominal[check[bad]]):
         records[i].status, records[i].borrowed = "inadmissible", ()
