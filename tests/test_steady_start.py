@@ -197,3 +197,14 @@ def test_a_badly_scaled_root_is_a_root():
     root = np.array([1e-3 - 1e-3 * 0.4, 0.4])
     assert np.linalg.cond(J(root)) > 1e12          # the raw condition number would refuse it
     assert is_root(f, J, root)
+
+
+def test_a_coefficient_out_of_range_from_the_composed_defaults_names_them(tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text('[model]\nname = "hoffmann_c25"\nmechanics = "hoffmann.toml"\nfriction = "coulomb.toml"\n'
+                    "[defaults]\nmu = 2.5\n")
+    with pytest.raises(ModelFileError) as info:
+        modelgen.load_model(path).evaluator("reference")
+    text = str(info.value)
+    assert "coulomb.toml: key 'law.coefficient': the steady coefficient of friction is 2.5 at the steady state of " \
+           f"'hoffmann_c25' at the default parameters (with the [defaults] of {path}: mu = 2.5), outside [0, 2]" in text

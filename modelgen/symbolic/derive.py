@@ -537,12 +537,7 @@ class _Derivation:
         if value is None or (not _bad(value) and lo <= value.real <= hi):
             return
         shown = _bad(value) or f"{value.real:.6g}"
-        inputs = {str(x) for x in self.law_obj.inputs}
-        point = [(name, _number(expr.subs(self.sub_eq), values)) for name, expr in self.contact.items()
-                 if name in inputs]
-        point = ", ".join(f"{name} = {v.real:.6g}" for name, v in point if v is not None and not _bad(v))
-        where = f"at the steady state of {self.spec.name!r} at the default parameters" + \
-            (f" (operating point {point})" if point else "")
+        where = _where_taken(self.spec, self.contact, {str(x) for x in self.law_obj.inputs}, self.sub_eq, values)
         raise _fail((self.where.law, "law.coefficient"),
                     f"the steady coefficient of friction is {shown} {where}, outside [{lo:g}, {hi:g}] where a "
                     "coefficient of friction lies")
@@ -581,6 +576,17 @@ class _Derivation:
             parameter_defaults=self.defaults, operating_point=operating_point,
             operating_point_description=mech.operating_point.description if mech.operating_point else "",
         )
+
+
+def _where_taken(spec, contact: dict, inputs: set, sub_eq: dict, values: dict) -> str:
+    """Where the steady coefficient at the defaults is taken, in words: the model, its
+    operating point (the law's inputs there) and the composed file's ``[defaults]``."""
+    point = [(name, _number(expr.subs(sub_eq), values)) for name, expr in contact.items() if name in inputs]
+    point = ", ".join(f"{name} = {v.real:.6g}" for name, v in point if v is not None and not _bad(v))
+    overrides = ", ".join(f"{k} = {v:g}" for k, v in spec.overrides.items())
+    return (f"at the steady state of {spec.name!r} at the default parameters"
+            + (f" (operating point {point})" if point else "")
+            + (f" (with the [defaults] of {spec.path}: {overrides})" if overrides else ""))
 
 
 def _check_masses(mech, masses, at_defaults) -> None:
