@@ -180,6 +180,68 @@ def table(fits: list[dict], info: dict, d_c: float) -> dict:
     return out
 
 
+def _cost_records(d_c: float = 0.5):
+    """Two applications for :func:`cost`: a smooth speed cycle (2 + sin(2 pi t / 4 s) m/s for
+    24 s) and a slide-hold-slide application (hold 10 s), the same noise as the benchmark's."""
+    from modelgen.data import Application
+
+    rng = np.random.default_rng(7)
+    out = {}
+    t_s = np.arange(int(24 * RATE_HZ)) / RATE_HZ
+
+    def speed(t):
+        return 2.0 + np.sin(2 * np.pi * t / 4.0)
+
+    smooth = solve_ivp(lambda t, th: 1.0 - speed(t) * th / d_c, (0.0, t_s[-1]), [d_c / 2.0], t_eval=t_s,
+                       method="DOP853", rtol=1e-10, atol=1e-12).y[0]
+    for name, (t, v) in {"smooth speed cycle": (t_s, speed(t_s)), "slide-hold-slide": velocity_schedule(10.0)}.items():
+        th = smooth if name.startswith("smooth") else integrate_theta(t, v, d_c, d_c)
+        with np.errstate(divide="ignore"):
+            mu = TRUTH["mu_0"] + TRUTH["a"] * np.log(v / V0) + TRUTH["b"] * np.log(V0 * th / d_c)
+        mu[v == 0] = 0.37
+        n = t.size
+        out[name] = Application(id=1, time=t, mu=mu + NOISE["mu"] * rng.standard_normal(n),
+                                temperature=25.0 + NOISE["temperature"] * rng.standard_normal(n),
+                                normal_force=np.full(n, 200.0),
+                                velocity=v * (1.0 + NOISE["velocity"] * rng.standard_normal(n)), rate_hz=RATE_HZ)
+    return out
+
+
+def cost(repeats: int) -> None:
+    """CPU time of one output-error fit, this grid against the previous one (the regular grid
+    across the jumps, each window compared with the simulated value at its node), interleaved
+    in this process; "cold" rebuilds the law's casadi functions for every fit (a study meets a
+    new record length per application), "warm" reuses them."""
+    import os
+    import time
+
+    from modelgen import load_model
+    from modelgen.identify import casadi_law, grid
+    from modelgen.identify.least_squares import OutputError
+
+    law = load_model("hoffmann_ratestate").law
+    settings = {"previous": (0.0, False), "split at jumps": (grid.MAX_JUMPS, grid.WINDOW_MEANS)}
+    print(f"output-error fit CPU time, median of {repeats} interleaved (load {os.getloadavg()[0]:.2f})")
+    print("| record | grid | cold s | warm s | ratio cold / warm to previous |")
+    print("|---|---|---|---|---|")
+    for name, app in _cost_records().items():
+        times = {k: ([], []) for k in settings}
+        for _ in range(repeats):
+            for key, (jumps, means) in settings.items():
+                grid.MAX_JUMPS, grid.WINDOW_MEANS = jumps, means
+                for kind, store in zip(("cold", "warm"), times[key]):
+                    if kind == "cold":
+                        casadi_law._COMPILED.clear()
+                    t0 = time.process_time()
+                    OutputError(law).fit(app)
+                    store.append(time.process_time() - t0)
+        grid.MAX_JUMPS, grid.WINDOW_MEANS = settings["split at jumps"]
+        base = [np.median(v) for v in times["previous"]]
+        for key, (cold, warm) in times.items():
+            c, w = np.median(cold), np.median(warm)
+            print(f"| {name} | {key} | {c:.3f} | {w:.3f} | {c / base[0]:.2f} / {w / base[1]:.2f} |")
+
+
 def verdict(row: dict) -> str:
     return "ok" if row["median_err"] <= 0.10 and 0.8 <= row["sd_z"] <= 1.25 and 0.90 <= row["cover"] <= 0.98 \
         else "FAIL"
@@ -194,7 +256,12 @@ def main(argv=None) -> int:
                     help="output error's comparison step, s, through the Python API (default: modelgen fit's 0.1)")
     ap.add_argument("--hold-noise", type=float, default=0.0,
                     help="speed sensor noise in the holds, m/s (default 0: the hold reads 0)")
+    ap.add_argument("--cost", type=int, default=0, metavar="REPEATS",
+                    help="only time output-error fits, this grid against the previous one (interleaved)")
     args = ap.parse_args(argv)
+    if args.cost:
+        cost(args.cost)
+        return 0
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     print(f"slide-hold-slide, rate-and-state (ageing law), seeds {seeds.start}-{seeds.stop - 1}, "
           f"{len(HOLDS)} holds {HOLDS} s per seed, truth mu_0 {TRUTH['mu_0']}, a {TRUTH['a']}, b {TRUTH['b']}; "

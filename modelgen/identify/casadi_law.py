@@ -163,33 +163,44 @@ class CasadiLaw:
         k4 = self.rate(x + dt * k3, ub, p)
         return ca.Function("step", [x, u01, p, dt], [x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)])
 
-    def residual_function(self, n: int) -> ca.Function:
-        """``(p, z, xm, U, Y, W, dt) -> (r, J)`` for ``n`` samples.
+    def residual_function(self, n: int, varying: bool = False, means: bool = False) -> ca.Function:
+        """``(p, z, xm, U, Y, W, dt) -> (r, J)`` for ``n`` samples (``varying``: ``dt`` (1, n-1)
+        is the step of each interval, 0 for an input jump between two nodes at one time;
+        ``means``: last inputs ``A``, ``M`` of :func:`stencil_matrix`, below).
 
         U (n_u, n) inputs, Y (n_out, n) targets, W (n_out, n) weights per output and sample
         (zero: a missing sample, or one where the law's output is not defined); ``r =
         vec(W*(h - Y))`` (n_out*n,) column-major by sample, exactly 0 where ``W`` is 0 even
         where ``h`` is not finite (an output such as ``log(v_r)`` in a hold, whose states
         integrate through it), and so is its row of ``J`` (n_out*n, n_p + n_z) = dr/d(p, z).
+        With ``means``, ``h`` at node ``k`` is ``sum_j G[j, k] H[:, k + STENCIL[j]]`` over the
+        usable nodes (``M``; the others count 0 even where ``H`` is not finite): a window mean
+        of the simulated outputs by quadrature of the nodes about ``k``
+        (:func:`modelgen.identify.grid.window_weights` gives ``G``).
         """
-        key = ("residual", n)
+        key = ("residual", n, varying, means)
         if key not in self._cache:
-            p, z, xm, U, dt, X, H = self._trajectory(n)
+            p, z, xm, U, dt, X, H = self._trajectory(n, varying)
             Y = ca.MX.sym("Y", len(self.outputs), n)
             W = ca.MX.sym("W", len(self.outputs), n)
+            args = [p, z, xm, U, Y, W, dt]
+            if means:
+                H, A, M = _stencil(H, len(self.outputs), n)
+                args += [A, M]
             r = ca.vec(ca.if_else(W != 0, (H - Y) * W, 0))   # not 0 * inf: masked rows are 0
             theta = ca.vertcat(p, z)
-            self._cache[key] = ca.Function("residual", [p, z, xm, U, Y, W, dt], [r, ca.jacobian(r, theta)])
+            self._cache[key] = ca.Function("residual", args, [r, ca.jacobian(r, theta)])
         return self._cache[key]
 
-    def _trajectory(self, n: int):
+    def _trajectory(self, n: int, varying: bool = False):
         """Symbols ``p, z, xm, U, dt`` and the graph of the states ``X`` (n_x, n) and outputs
-        ``H`` (n_out, n) over ``n`` samples (RK4 steps unrolled with ``mapaccum``)."""
+        ``H`` (n_out, n) over ``n`` samples (RK4 steps unrolled with ``mapaccum``); ``dt`` one
+        step, or with ``varying`` one per interval (1, n-1), which ``mapaccum`` splits."""
         p = ca.MX.sym("p", self.n_p)
         z = ca.MX.sym("z", len(self.free_states))
         xm = ca.MX.sym("xm", len(self.measured_states))
         U = ca.MX.sym("U", self.n_u, n)
-        dt = ca.MX.sym("dt")
+        dt = ca.MX.sym("dt", 1, n - 1) if varying and n > 1 else ca.MX.sym("dt")
         x0 = self._initial(p, z, xm, U[:, 0])
         if self.n_x:
             acc = self._step().mapaccum("trajectory", n - 1)
@@ -198,13 +209,38 @@ class CasadiLaw:
             X = ca.MX(0, n)
         return p, z, xm, U, dt, X, self.output.map(n)(X, U, p)
 
-    def simulate_function(self, n: int) -> ca.Function:
-        """``(p, z, xm, U, dt) -> (X (n_x, n), H (n_out, n))``."""
-        key = ("simulate", n)
+    def simulate_function(self, n: int, varying: bool = False) -> ca.Function:
+        """``(p, z, xm, U, dt) -> (X (n_x, n), H (n_out, n))`` (``varying``: as
+        :meth:`residual_function`)."""
+        key = ("simulate", n, varying)
         if key not in self._cache:
-            p, z, xm, U, dt, X, H = self._trajectory(n)
+            p, z, xm, U, dt, X, H = self._trajectory(n, varying)
             self._cache[key] = ca.Function("simulate", [p, z, xm, U, dt], [X, H])
         return self._cache[key]
+
+
+#: node offsets of the window-mean quadrature (:meth:`CasadiLaw.residual_function` ``means``)
+STENCIL = (-2, -1, 0, 1, 2)
+
+
+def stencil_matrix(G: np.ndarray, usable: np.ndarray):
+    """The arguments ``A`` (banded (n, n): ``A[k + STENCIL[j], k] = G[j, k]``) and ``M``
+    (1, n) of a residual function with ``means``."""
+    n = G.shape[1]
+    half = len(STENCIL) // 2
+    rows = np.arange(n)[None, :] + np.array(STENCIL)[:, None]
+    valid = (rows >= 0) & (rows < n)
+    A = ca.DM(ca.Sparsity.banded(n, half), G.T[valid.T])
+    return A, ca.DM(np.asarray(usable, dtype=np.float64)[None, :])
+
+
+def _stencil(H, n_out: int, n: int):
+    """``H`` masked to the usable nodes ``M`` (0 elsewhere, not ``0 * inf``) times the banded
+    ``A`` (:func:`stencil_matrix`), and the symbols ``A``, ``M``."""
+    A = ca.MX.sym("A", ca.Sparsity.banded(n, len(STENCIL) // 2))
+    M = ca.MX.sym("M", 1, n)
+    safe = ca.if_else(ca.repmat(M, n_out, 1) != 0, H, 0)
+    return ca.mtimes(safe, A), A, M
 
 
 _COMPILED: dict = {}

@@ -36,7 +36,11 @@ import numpy as np
 
 from . import bands as _bands
 from . import gauss_newton
+from . import grid as _grid
 from .base import Estimator, downsample
+
+#: node offsets of the output-error window-mean quadrature (:data:`.casadi_law.STENCIL`)
+STENCIL = (-2, -1, 0, 1, 2)
 
 
 def compiled(*args, **kwargs):
@@ -412,25 +416,6 @@ class AlgebraicLeastSquares(_LeastSquares):
                            "simulated": {output: fitted[idx]}}
 
 
-def block_means(x: np.ndarray, stride: int) -> tuple[np.ndarray, np.ndarray]:
-    """Means of the finite samples of ``x`` (n,) over windows of ``stride`` samples centred on
-    every ``stride``-th sample (windows truncated at the ends), and how many samples each
-    mean has (0: the window is missing; its mean is 0)."""
-    n = x.shape[-1]
-    finite = np.isfinite(x)
-    values = np.where(finite, x, 0.0)
-    if stride <= 1:
-        return values, finite.astype(np.int64)
-    csum = np.concatenate([[0.0], np.cumsum(values)])
-    ccount = np.concatenate([[0], np.cumsum(finite)])
-    centres = np.arange(0, n, stride)
-    half = stride // 2
-    a = np.clip(centres - half, 0, n)
-    b = np.clip(centres + stride - half, 0, n)
-    count = ccount[b] - ccount[a]
-    return np.where(count > 0, (csum[b] - csum[a]) / np.maximum(count, 1), 0.0), count
-
-
 #: the fewest samples, and comparison windows, at which the law must be defined for a fit
 MIN_DEFINED, MIN_DEFINED_NODES = 20, 5
 #: an input sample within this many robust noise levels of an input value where the law's
@@ -602,12 +587,15 @@ class OutputError(_LeastSquares):
         mu_s, _ = self._coefficient_statistics(signals)
         stride = max(1, int(round(opts.oe_step / signals.dt))) if opts.oe_step > 0 else 1
         self.stride_ = stride
-        self.nodes_ = np.arange(0, signals.n, stride)
         smoothed, raw = self._output_signals(signals, mu_s)
         inputs = np.array([signals.quadratic(self.law.column(n), opts.tau_inputs) for n in self.law.inputs])
         if not np.all(np.isfinite(inputs)):
             self.reason_ = "non-finite samples"
             return self
+        self.grid_ = _grid.comparison_grid(_raw_inputs(signals, self.law, inputs), stride)
+        self.nodes_ = self.grid_.index
+        if not self.grid_.uniform:                   # the grid split at the inputs' jumps
+            self.diagnostics_["n_input_jumps"] = int(np.count_nonzero(self.grid_.hi == self.grid_.lo) // 2)
         self.smoothed_ = smoothed
         self.u_ = self._grid_inputs(signals, inputs, stride)
         self._set_targets(signals, smoothed, raw, stride)
@@ -617,6 +605,7 @@ class OutputError(_LeastSquares):
         self.undefined_ = None
         if not self._mask_undefined(signals, inputs, stride):
             return self
+        self._set_window_means()
         if not self._solve(self.start_params_):
             return self
         self._finish(signals)
@@ -636,8 +625,7 @@ class OutputError(_LeastSquares):
             self.u_ = np.where(moved != raw, moved, inputs)[:, self.nodes_]
             return
         for i in range(moved.shape[0]):
-            mean, count = block_means(moved[i], stride)
-            self.u_[i] = np.where(count > 0, mean, inputs[i, self.nodes_])
+            self.u_[i] = self.grid_.inputs(moved[i], inputs[i])
 
     def _mask_undefined(self, signals, inputs: np.ndarray, stride: int) -> bool:
         """Leave out of the residual the comparison windows where an output of the law is not
@@ -655,11 +643,12 @@ class OutputError(_LeastSquares):
         z = self._extra0()[:self.n_free_states_]
         with np.errstate(all="ignore"):
             X, H = (np.asarray(a, dtype=np.float64) for a in
-                    self.casadi_.simulate_function(self.nodes_.size)(p, z, self.xm_, self.u_, self.dt_))
+                    self.casadi_.simulate_function(self.nodes_.size, not self.grid_.uniform)(
+                        p, z, self.xm_, self.u_, self.dt_))
         if not np.all(np.isfinite(X)) or not np.all(np.isfinite(p)):
             return True
         raw = _raw_inputs(signals, law, inputs)
-        node = np.minimum((np.arange(signals.n) + stride // 2) // stride, self.nodes_.size - 1)
+        node = self.grid_.of_sample
         output = _numpy_outputs(law.law)
         states = list(X[:, node])
 
@@ -671,7 +660,7 @@ class OutputError(_LeastSquares):
         if not bad.any() and np.all(np.isfinite(H)):
             return True
         self._rest_inputs(signals, evaluate, raw, band, bad.any(axis=0), inputs, stride)
-        nodes_bad = np.array([block_means(np.where(b, 1.0, 0.0), stride)[0] > 0 for b in bad]) | ~np.isfinite(H)
+        nodes_bad = np.array([self.grid_.means(np.where(b, 1.0, 0.0))[0] > 0 for b in bad]) | ~np.isfinite(H)
         self.W_ = self.W_ * ~nodes_bad
         self.present_ = self.present_ & ~nodes_bad.any(axis=0)
         self.undefined_ = nodes_bad
@@ -701,7 +690,7 @@ class OutputError(_LeastSquares):
         1/noise level of raw against smoothed, or the given ``weights``), the residual
         weights ``W_`` and the grid step ``dt_``."""
         law = self.law
-        means = [block_means(raw[name], stride) for name in law.outputs]
+        means = [self.grid_.means(raw[name]) for name in law.outputs]
         self.y_ = np.array([m for m, _ in means])
         present = np.array([c > 0 for _, c in means])
         self.present_ = np.all(present, axis=0)
@@ -711,7 +700,7 @@ class OutputError(_LeastSquares):
         if self.weights is not None:
             self.w_ = self.weights.copy()
         self.W_ = self.w_[:, None] * present
-        self.dt_ = signals.dt * stride
+        self.dt_ = self.grid_.steps(signals.dt)
 
     def _compile_residual(self, smoothed: dict) -> None:
         """The casadi simulation of the law with its measured states started at their first
@@ -724,9 +713,24 @@ class OutputError(_LeastSquares):
         if self.options.oe_initial == "free":
             free_states, measured_states = free_states + measured_states, ()
         self.casadi_ = compiled(law.law, measured_states, free_states)
-        self.xm_ = np.array([smoothed[s][0] for s in self.casadi_.measured_states])
-        self._function = self.casadi_.residual_function(self.nodes_.size)
+        self.xm_ = np.array([smoothed[s][self.nodes_[0]] for s in self.casadi_.measured_states])
+        self.means_ = _grid.WINDOW_MEANS and self.stride_ > 1 and self.nodes_.size > 2
+        self._function = self.casadi_.residual_function(self.nodes_.size, not self.grid_.uniform, self.means_)
+        self.G_ = ()
         self.n_free_states_ = len(self.casadi_.free_states)
+
+    def _set_window_means(self) -> None:
+        """The quadrature weights ``G_`` of the simulated outputs' window means
+        (:func:`.grid.window_weights`) over the nodes whose outputs are defined."""
+        if not self.means_:
+            return
+        undefined = getattr(self, "undefined_", None)
+        usable = self.grid_.hi > self.grid_.lo
+        if undefined is not None:
+            usable = usable & ~undefined.any(axis=0)
+        from .casadi_law import stencil_matrix
+
+        self.G_ = stencil_matrix(_grid.window_weights(self.grid_, usable, STENCIL), usable)
 
     def _start_parameters(self) -> dict:
         """The law's defaults, overridden by the finite values of ``start``."""
@@ -736,8 +740,9 @@ class OutputError(_LeastSquares):
 
     def _grid_inputs(self, signals, inputs: np.ndarray, stride: int) -> np.ndarray:
         """The inputs on the comparison grid (n_u, n_nodes): with ``stride`` > 1 the means of
-        the *raw* input over the same windows as the outputs' means (:func:`block_means`;
-        the quadratic smoothing where a window has no sample), else the smoothed input.
+        the *raw* input over the same windows as the outputs' means (:meth:`.grid.Grid.inputs`;
+        the quadratic smoothing where a window has no sample; no window straddles a jump of
+        an input, :mod:`.grid`), else the smoothed input.
 
         Both choices matter for the estimate, not only for its standard error: the smoothed
         input blurs a velocity step over ``tau_inputs`` and the law's simulated transient
@@ -751,11 +756,8 @@ class OutputError(_LeastSquares):
             return np.zeros((0, self.nodes_.size))
         if stride <= 1:
             return inputs[:, self.nodes_]
-        out = np.empty((inputs.shape[0], self.nodes_.size))
-        for i, name in enumerate(self.law.inputs):
-            mean, count = block_means(signals.raw(self.law.column(name)), stride)
-            out[i] = np.where(count > 0, mean, inputs[i, self.nodes_])
-        return out
+        return np.array([self.grid_.inputs(signals.raw(self.law.column(name)), inputs[i])
+                         for i, name in enumerate(self.law.inputs)])
 
     def _extra0(self) -> np.ndarray:
         """Free initial states start at the first averaged value of the output of the same
@@ -789,7 +791,7 @@ class OutputError(_LeastSquares):
             target = target.copy()
             for b, name in enumerate(self.law.bands[:len(shift)]):
                 target[list(self.law.outputs).index(name)] += shift[b]
-        r, J = self._function(p, z, self.xm_, self.u_, target, self.W_, self.dt_)
+        r, J = self._function(p, z, self.xm_, self.u_, target, self.W_, self.dt_, *self.G_)
         r = np.asarray(r, dtype=np.float64).ravel()
         J = np.asarray(J, dtype=np.float64)
         with np.errstate(invalid="ignore", over="ignore"):
@@ -811,7 +813,8 @@ class OutputError(_LeastSquares):
 
     def simulate(self, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """States (n_x, n_nodes) and outputs (n_out, n_nodes) on the comparison grid."""
-        X, H = self.casadi_.simulate_function(self.nodes_.size)(params, self._z0(), self.xm_, self.u_, self.dt_)
+        X, H = self.casadi_.simulate_function(self.nodes_.size, not self.grid_.uniform)(
+            params, self._z0(), self.xm_, self.u_, self.dt_)
         return np.asarray(X, dtype=np.float64), np.asarray(H, dtype=np.float64)
 
     def cost_at(self, params: dict) -> float:
@@ -819,7 +822,7 @@ class OutputError(_LeastSquares):
         p = np.array([params.get(k, self.law.defaults.get(k, np.nan)) for k in self.law.params], dtype=np.float64)
         if not np.all(np.isfinite(p)):
             return float("inf")
-        r, _ = self._function(p, self._z0(), self.xm_, self.u_, self.y_, self.W_, self.dt_)
+        r, _ = self._function(p, self._z0(), self.xm_, self.u_, self.y_, self.W_, self.dt_, *self.G_)
         r = np.asarray(r, dtype=np.float64).ravel()
         return 0.5 * float(r @ r) if np.all(np.isfinite(r)) else float("inf")
 
@@ -847,7 +850,8 @@ class OutputError(_LeastSquares):
             bias = measured[name][seen] - simulated[name][seen]
             self.diagnostics_[f"rmse_sim_{name}"] = float(np.sqrt(np.mean(bias ** 2)))
         if self.options.trace_points:
-            idx = downsample(self.nodes_.size, self.options.trace_points)
+            real = np.flatnonzero(self.grid_.hi > self.grid_.lo)     # not the two nodes at a jump
+            idx = real[downsample(real.size, self.options.trace_points)]
             self.trace_ = {"time": signals.time[self.nodes_][idx],
                            "measured": {k: v[idx] for k, v in measured.items()},
                            "simulated": {k: v[idx] for k, v in simulated.items()}}

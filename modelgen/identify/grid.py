@@ -1,0 +1,220 @@
+"""The comparison grid of the output-error fit: windows of samples, one node per window.
+
+Output error compares, per window of about ``oe_step``, the mean of each raw output with the
+law simulated to the window's node, driven by the window means of the raw inputs. On a
+record whose inputs are smooth this is the regular grid of every ``stride``-th sample
+(:func:`regular`; windows of ``stride`` samples centred on the nodes, truncated at the ends).
+
+An input that jumps between two samples (a one-sample velocity step of a slide-hold-slide
+test, the start or end of a hold) inside such a window is smeared: the window's input mean
+mixes the two levels, the output's mean mixes the law's direct effect at both (``a ln v``
+is not linear in ``v``), and the states integrate a ramp over two grid intervals instead of
+the step. Measured on benchmarks/bench_slide_hold_slide.py (oe_step 0.1 s at 100 Hz):
+rate-and-state ``a`` a third of a standard error low on every seed set; a ten times finer
+grid removes it at five times the cost. :func:`comparison_grid` therefore splits the record
+at every sample where an input jumps (:func:`jumps`: a sample-to-sample change far beyond
+the input's local sample-to-sample variation) into segments, tiles each segment with
+windows of close to ``stride`` samples (nodes at the windows' centres) and puts two nodes
+without samples at the jump, at one time: the left one holds the inputs of the segment
+before, the right one those of the segment after, so the simulation integrates the step
+as a step (a zero-length interval between them). No window straddles a jump, and on a
+record without jumps the grid is the regular one, unchanged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Grid", "regular", "comparison_grid", "jumps", "window_weights"]
+
+#: a sample-to-sample change of an input larger than this many times the median absolute
+#: change among its :data:`JUMP_WINDOW` neighbours on each side is a jump: Gaussian noise
+#: reaches it with probability ~1e-15 (the median of |Δ| is 0.67 of its standard deviation)
+JUMP_FACTOR = 12.0
+#: neighbours on each side of a change whose median absolute change is the input's local scale
+JUMP_WINDOW = 20
+#: a jump must also exceed this fraction of the input's range (1st to 99th percentile), so a
+#: noise-free input's rounding steps or a slow ramp's equal increments are not jumps
+JUMP_RANGE = 0.01
+#: at most this fraction of the regular grid's windows get a jump's split; beyond, the
+#: largest jumps relative to their threshold (an input that jumps everywhere is not a step
+#: input, and its grid would be the sample grid)
+MAX_JUMPS = 0.25
+#: compare each window's mean with the mean of the simulated outputs over the same samples
+#: (:func:`window_weights`) rather than with their value at the node
+WINDOW_MEANS = True
+
+
+@dataclass
+class Grid:
+    """Nodes of the comparison grid, in sample units.
+
+    ``lo``, ``hi`` (n_nodes,): each node's window ``[lo, hi)`` (empty for the two nodes at a
+    jump); ``time`` (n_nodes,): the node's time in samples (a window's centre, ``j - 0.5``
+    for a jump between samples ``j - 1`` and ``j``); ``index``: the sample nearest the node;
+    ``of_sample`` (n,): the node of each sample's window; ``uniform``: the regular grid (one
+    step, :func:`regular`)."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    time: np.ndarray
+    n: int
+    uniform: bool
+    stride: int
+
+    @property
+    def size(self) -> int:
+        return int(self.lo.size)
+
+    @property
+    def index(self) -> np.ndarray:
+        return np.clip(np.floor(self.time + 0.5).astype(np.int64), 0, self.n - 1)
+
+    @property
+    def of_sample(self) -> np.ndarray:
+        out = np.zeros(self.n, dtype=np.int64)
+        full = np.flatnonzero(self.hi > self.lo)
+        for k in full:                         # windows tile the samples: one pass per node
+            out[self.lo[k]:self.hi[k]] = k
+        return out
+
+    def steps(self, dt: float):
+        """The integration step: ``dt * stride`` on the regular grid, else (1, n_nodes - 1)
+        per interval (0 between the two nodes at a jump)."""
+        if self.uniform:
+            return dt * self.stride
+        return (np.diff(self.time) * dt)[None, :]
+
+    def means(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Means of the finite samples of ``x`` (n,) over each node's window and how many
+        samples each has (0: no sample; its mean is 0)."""
+        finite = np.isfinite(x)
+        csum = np.concatenate([[0.0], np.cumsum(np.where(finite, x, 0.0))])
+        ccount = np.concatenate([[0], np.cumsum(finite)])
+        count = ccount[self.hi] - ccount[self.lo]
+        return np.where(count > 0, (csum[self.hi] - csum[self.lo]) / np.maximum(count, 1), 0.0), count
+
+
+    def inputs(self, raw: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+        """An input on the grid: the window means of its ``raw`` samples (n,), ``fallback``
+        (n,) at the nearest sample where a window has none; the two nodes at a jump take the
+        node before it (the left one) and the one after it (the right one)."""
+        mean, count = self.means(raw)
+        out = np.where(count > 0, mean, fallback[self.index])
+        empty = np.flatnonzero(self.hi == self.lo)
+        left, right = empty[::2], empty[1::2]
+        out[left] = out[left - 1]
+        out[right] = out[right + 1]
+        return out
+
+
+def regular(n: int, stride: int) -> Grid:
+    """Every ``stride``-th sample, its window the ``stride`` samples centred on it (truncated
+    at the ends)."""
+    centres = np.arange(0, n, max(stride, 1))
+    half = stride // 2 if stride > 1 else 0
+    lo = np.clip(centres - half, 0, n)
+    hi = np.clip(centres + max(stride, 1) - half, 0, n)
+    return Grid(lo, hi, centres.astype(np.float64), n, True, max(stride, 1))
+
+
+def jumps(raw: np.ndarray, limit: int) -> np.ndarray:
+    """Samples ``j`` (sorted) at which any input of ``raw`` (n_u, n; finite) jumps from
+    sample ``j - 1`` (module doc and :data:`JUMP_FACTOR`), at most ``limit`` of them."""
+    from scipy.ndimage import median_filter
+
+    n = raw.shape[-1]
+    if n < 3 or not raw.size or limit < 1:
+        return np.zeros(0, dtype=np.int64)
+    score = np.zeros(n - 1)
+    for x in raw:
+        d = np.abs(np.diff(x))
+        lo, hi = np.percentile(x, [1.0, 99.0])
+        local = median_filter(d, size=2 * JUMP_WINDOW + 1, mode="nearest")
+        threshold = np.maximum(JUMP_FACTOR * local, JUMP_RANGE * (hi - lo))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            score = np.maximum(score, np.where((d > threshold) & (threshold > 0), d / threshold, 0.0))
+    found = np.flatnonzero(score > 1.0)
+    if found.size > limit:
+        found = found[np.argsort(-score[found], kind="stable")[:limit]]
+    return np.sort(found) + 1
+
+
+def _segment(a: int, b: int, stride: int) -> tuple[np.ndarray, np.ndarray]:
+    """Windows ``[lo, hi)`` tiling samples ``[a, b)``: as many as ``stride`` fits (at least
+    one), of equal width to a sample."""
+    m = max(1, int(round((b - a) / stride)))
+    edges = a + np.round(np.linspace(0.0, b - a, m + 1)).astype(np.int64)
+    return edges[:-1], edges[1:]
+
+
+def comparison_grid(raw: np.ndarray, stride: int) -> Grid:
+    """The grid of a record whose law inputs are ``raw`` (n_u, n; finite): the regular grid
+    of ``stride`` when no input jumps (or ``stride`` <= 1: every sample a node, linear
+    between samples as measured), else the record split at its jumps (module doc)."""
+    n = raw.shape[-1]
+    if stride <= 1:
+        return regular(n, 1)
+    at = jumps(raw, int(MAX_JUMPS * -(-n // stride)))
+    if not at.size:
+        return regular(n, stride)
+    lo, hi, time = [], [], []
+    bounds = np.concatenate([[0], at, [n]])
+    for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
+        if k:                                  # the jump into this segment: two empty nodes
+            lo += [a, a]
+            hi += [a, a]
+            time += [a - 0.5, a - 0.5]
+        wl, wh = _segment(int(a), int(b), stride)
+        lo += list(wl)
+        hi += list(wh)
+        time += list(0.5 * (wl + wh - 1))
+    return Grid(np.array(lo, dtype=np.int64), np.array(hi, dtype=np.int64), np.array(time, dtype=np.float64),
+                n, False, stride)
+
+
+def _runs(usable: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per node: the first and last node of its run of consecutive ``usable`` nodes."""
+    k = np.arange(usable.size)
+    breaks = np.concatenate([[True], usable[1:] != usable[:-1]])
+    run = np.cumsum(breaks) - 1
+    starts = k[breaks]
+    ends = np.concatenate([starts[1:] - 1, [usable.size - 1]])
+    return starts[run], ends[run]
+
+
+def window_weights(grid: Grid, usable: np.ndarray, stencil=(-2, -1, 0, 1, 2)) -> np.ndarray:
+    """(len(stencil), n_nodes): weights of the nodes ``k + stencil[j]`` whose sum, applied to
+    the simulated outputs, is their mean over node ``k``'s window of samples -- exact for an
+    output quadratic in time through three neighbouring nodes (the window's mean of the
+    Lagrange interpolant through nodes ``k - 1, k, k + 1``, or the three nearest ones at the
+    end of a run). Only ``usable`` nodes (a window of samples, the law's outputs defined)
+    enter, within runs of consecutive ones: no stencil reaches across a jump of the inputs,
+    a hold or the record's ends. A node outside a run of three keeps its own value (weight 1).
+
+    A window mean differs from the value at its centre by ``h'' (w^2 - 1) / 24`` (w samples):
+    on the transient after a velocity step of rate-and-state friction (time constant
+    ``D_c / v`` = 0.17 s against 0.1 s windows) that was 1.5 % of the transient in every
+    window after a step, and a +0.1 standard error bias of ``a`` that no noise shows."""
+    n = grid.size
+    out = np.zeros((len(stencil), n))
+    centre = stencil.index(0)
+    out[centre] = 1.0
+    first, last = _runs(usable)
+    ok = usable & (last - first >= 2) & (grid.hi > grid.lo)
+    k = np.flatnonzero(ok)
+    if not k.size:
+        return out
+    m = np.clip(k, first[k] + 1, last[k] - 1)
+    nodes = np.stack([m - 1, m, m + 1])                         # (3, len(k))
+    tau = grid.time[nodes] - grid.time[k]                       # node times about node k's
+    w = (grid.hi[k] - grid.lo[k]).astype(np.float64)
+    m1 = 0.5 * (grid.lo[k] + grid.hi[k] - 1) - grid.time[k]     # window's mean time about node k
+    m2 = (w * w - 1.0) / 12.0 + m1 * m1                         # and its mean square
+    for i in range(3):
+        o1, o2 = tau[(i + 1) % 3], tau[(i + 2) % 3]
+        weight = (m2 - (o1 + o2) * m1 + o1 * o2) / ((tau[i] - o1) * (tau[i] - o2))
+        out[nodes[i] - k + centre, k] = weight                 # the stencil holds k itself
+    return out

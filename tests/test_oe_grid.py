@@ -1,0 +1,100 @@
+"""Output error's comparison grid (modelgen.identify.grid): no window straddles an input's jump.
+
+The records are ``benchmarks/bench_slide_hold_slide.py``'s velocity schedule with the ageing
+law integrated by scipy (not the project's simulator), the coefficient with a tiny noise so
+that a bias of the grid, which no repetition of the measurement averages away, shows far
+beyond the standard error.
+"""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from modelgen import load_model
+from modelgen.data import Application
+from modelgen.identify import grid
+from modelgen.identify.least_squares import OutputError
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _bench():
+    spec = importlib.util.spec_from_file_location("bench_slide_hold_slide",
+                                                  ROOT / "benchmarks" / "bench_slide_hold_slide.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _record(noise=1e-5, hold=3.0, d_c=0.5, seed=0):
+    bench = _bench()
+    t, v = bench.velocity_schedule(hold)
+    theta = bench.integrate_theta(t, v, 1.3 * d_c, d_c)
+    with np.errstate(divide="ignore"):
+        mu = bench.TRUTH["mu_0"] + bench.TRUTH["a"] * np.log(v) + bench.TRUTH["b"] * np.log(theta / d_c)
+    mu[v == 0] = 0.37                                  # a static level in the hold (left out)
+    rng = np.random.default_rng(seed)
+    n = t.size
+    app = Application(id=1, time=t, mu=mu + noise * rng.standard_normal(n),
+                      temperature=25.0 + 0.3 * rng.standard_normal(n), normal_force=np.full(n, 200.0),
+                      velocity=v.copy(), rate_hz=bench.RATE_HZ)
+    return app, {**bench.TRUTH, "D_c": d_c}
+
+
+def test_velocity_steps_inside_a_window_do_not_bias_output_error():
+    """One-sample velocity steps (1 -> 3 -> 1 m/s, a hold, 1 m/s) at 100 Hz, fitted on the
+    default 0.1 s grid: the four jumps are found and the parameters come back within 2e-4 of
+    the truth. On the regular grid, windows across the jumps (before), a was 0.64 % low, b
+    0.11 % and D_c 0.19 % (z -15, -5, -4 at this noise); split at the jumps but with each
+    window's mean compared with the simulated value at its node, a +0.19 % (z +9)."""
+    law = load_model("hoffmann_ratestate").law
+    app, truth = _record()
+    est = OutputError(law).fit(app)
+    assert est.status_ == "ok", est.reason_
+    assert est.diagnostics_["n_input_jumps"] == 4
+    se = dict(zip(est.params_, np.sqrt(np.diag(est.covariance_))))
+    for p in ("mu_0", "a", "b", "D_c"):
+        assert abs(est.params_[p] / truth[p] - 1.0) < 2e-4, (p, est.params_[p])
+    assert abs(est.params_["a"] - truth["a"]) < 3.0 * se["a"], (est.params_["a"], se["a"])
+
+
+def test_jumps_are_found_against_the_inputs_own_variation():
+    """Steps are jumps whatever the noise; noise, a smooth sweep and a 30-sample ramp are not."""
+    rng = np.random.default_rng(2)
+    n = 3000
+    k = np.arange(n)
+    steps = np.where(k < 1000, 1.0, np.where(k < 2000, 3.0, 0.0))
+    noisy = steps * (1.0 + 0.002 * rng.standard_normal(n))
+    assert grid.jumps(noisy[None, :], 100).tolist() == [1000, 2000]
+    assert grid.jumps(steps[None, :], 100).tolist() == [1000, 2000]
+    sweep = 2.0 + np.sin(k / 300.0) + 0.003 * rng.standard_normal(n)
+    ramp = 1.0 + np.clip((k - 1500) / 30.0, 0.0, 1.0)
+    assert grid.jumps(np.vstack([sweep, ramp]), 100).size == 0
+    assert grid.comparison_grid(np.vstack([sweep, ramp]), 10).uniform
+
+
+def test_the_regular_grid_is_the_block_grid_and_window_means_are_exact_for_quadratics():
+    """Without jumps: nodes at every stride-th sample, windows of stride samples centred on
+    them (truncated at the ends). With jumps: no window straddles one, two empty nodes at the
+    jump, and the window-mean weights reproduce the discrete mean of a quadratic exactly in
+    every window, the first and last of a segment too."""
+    g = grid.regular(95, 10)
+    assert g.time.tolist() == list(range(0, 95, 10))
+    assert g.lo[:2].tolist() == [0, 5] and g.hi[:2].tolist() == [5, 15] and g.hi[-1] == 95
+    raw = np.concatenate([np.ones(95), 3.0 * np.ones(57)])[None, :]
+    g = grid.comparison_grid(raw, 10)
+    assert not g.uniform
+    empty = np.flatnonzero(g.hi == g.lo)
+    assert empty.size == 2 and np.all(g.lo[empty] == 95) and np.all(g.time[empty] == 94.5)
+    assert not np.any((g.lo < 95) & (g.hi > 95))
+    assert g.steps(0.01)[0, empty[0]] == pytest.approx(0.0)
+    weights = grid.window_weights(g, g.hi > g.lo)
+    t = np.arange(152.0)
+    f = 0.3 + 0.02 * t - 3e-4 * t ** 2
+    value = 0.3 + 0.02 * g.time - 3e-4 * g.time ** 2
+    quadrature = sum(w * np.roll(value, -o) for w, o in zip(weights, (-2, -1, 0, 1, 2)))
+    real = g.hi > g.lo
+    assert np.allclose(quadrature[real], g.means(f)[0][real], rtol=0, atol=1e-12)
+    assert np.max(np.abs(value[real] - g.means(f)[0][real])) > 1e-3        # the node's value is not
