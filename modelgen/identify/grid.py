@@ -18,7 +18,9 @@ windows of close to ``stride`` samples (nodes at the windows' centres) and puts 
 without samples at the jump, at one time: the left one holds the inputs of the segment
 before, the right one those of the segment after, so the simulation integrates the step
 as a step (a zero-length interval between them). No window straddles a jump, and on a
-record without jumps the grid is the regular one, unchanged.
+record without jumps the grid is the regular one, unchanged. On a split grid the windows
+after a jump hold the law's fastest transient, and each window's mean is compared with the
+simulated outputs' mean over its samples (:func:`window_weights`, :data:`WINDOW_MEANS`).
 """
 
 from __future__ import annotations
@@ -42,8 +44,12 @@ JUMP_RANGE = 0.01
 #: largest jumps relative to their threshold (an input that jumps everywhere is not a step
 #: input, and its grid would be the sample grid)
 MAX_JUMPS = 0.25
-#: compare each window's mean with the mean of the simulated outputs over the same samples
-#: (:func:`window_weights`) rather than with their value at the node
+#: on a grid split at jumps, compare each window's mean with the mean of the simulated outputs
+#: over the same samples (:func:`window_weights`) rather than with their value at the node.
+#: Not on the regular grid: on velocity ramps (2 -> 4 m/s in 0.3 s, rate-and-state at D_c
+#: 0.5 m, tests/lawdata.py "steps", coefficient noise 2.5e-6) it moved a from 4.8 % to 7.5 %
+#: off at the 0.1 s grid and from 0.8 % to 1.6 % at 0.05 s -- the value at the node had
+#: partly cancelled another error of that grid there, which this does not remove
 WINDOW_MEANS = True
 
 

@@ -714,7 +714,7 @@ class OutputError(_LeastSquares):
             free_states, measured_states = free_states + measured_states, ()
         self.casadi_ = compiled(law.law, measured_states, free_states)
         self.xm_ = np.array([smoothed[s][self.nodes_[0]] for s in self.casadi_.measured_states])
-        self.means_ = _grid.WINDOW_MEANS and self.stride_ > 1 and self.nodes_.size > 2
+        self.means_ = _grid.WINDOW_MEANS and not self.grid_.uniform and self.nodes_.size > 2
         self._function = self.casadi_.residual_function(self.nodes_.size, not self.grid_.uniform, self.means_)
         self.G_ = ()
         self.n_free_states_ = len(self.casadi_.free_states)
