@@ -8,7 +8,9 @@ depends on the model-file parser's tree format.
 Simulation. One RK4 step from sample ``k`` to ``k+1`` uses the inputs at ``k``, their mean
 (the half step) and ``k+1``: the inputs are linear between samples (:data:`INPUT_HOLD`, the
 shared convention of :mod:`modelgen.lawsim.hold`, also that of the generated simulator
-:mod:`modelgen.codegen.simulate` and of the synthetic generator). ``mapaccum`` unrolls the step over the ``N`` intervals
+:mod:`modelgen.codegen.simulate` and of the synthetic generator); the step is one per
+function or, on output error's grid split at input jumps (:mod:`.grid`), one per interval
+(0 between the two nodes at a jump). ``mapaccum`` unrolls the step over the ``N`` intervals
 of an application; the residual function and its Jacobian with respect to the parameters
 and the free initial states are one casadi ``Function`` per length ``N`` (cached), so a fit
 costs a few evaluations of compiled graphs with exact derivatives.

@@ -9,7 +9,8 @@
   simulate the law along the measured inputs from its initial state and minimise the
   error of every measured output (:mod:`.casadi_law`, RK4 unrolled with ``mapaccum``).
   The data are averaged over each ``oe_step`` so that the comparison grid is coarse but no
-  sample is thrown away; each output is weighted by the inverse of its noise level
+  sample is thrown away, the grid split where an input jumps (:mod:`.grid`: no window
+  straddles a velocity step); each output is weighted by the inverse of its noise level
   (the RMS of raw minus TV-smoothed signal).
 
 Both solve by bounded Gauss–Newton with exact Jacobians (:mod:`.gauss_newton`) in
