@@ -29,11 +29,14 @@ parameter: the median relative error, the robust SD of ``z = (estimate - truth) 
 samples left out per application (``n_undefined``).
 
     python benchmarks/bench_slide_hold_slide.py [--seeds 20] [--dc 0.5 1.5] [--first-seed 0]
-                                                [--oe-step S] [--hold-noise M_PER_S]
+                                                [--oe-step S] [--hold-noise M_PER_S] [--cost N]
 
-``--oe-step`` fits through the Python API with another comparison step (the one-sample
-velocity steps fall inside one 0.1 s window: a is a third of a standard error low there);
-``--hold-noise`` makes the speed sensor read noise in the holds instead of 0.
+``--oe-step`` fits through the Python API with another comparison step (output error's grid
+is split at the one-sample velocity steps, :mod:`modelgen.identify.grid`; on the regular
+0.1 s grid, windows across the steps, a was a third of a standard error low);
+``--hold-noise`` makes the speed sensor read noise in the holds instead of 0; ``--cost N``
+only times output-error fits of a smooth and a slide-hold-slide record, the split grid
+against the regular one, interleaved (median of N).
 
 Targets (issue 16 item 3): median error <= 10 %, SD(z) in [0.8, 1.25], coverage 90-98 %.
 """
