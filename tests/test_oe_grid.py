@@ -87,6 +87,8 @@ def test_the_regular_grid_is_the_block_grid_and_window_means_are_exact_for_quadr
     g = grid.comparison_grid(raw, 10)
     assert not g.uniform
     empty = np.flatnonzero(g.hi == g.lo)
+    assert g.time[0] == 0 and g.hi[0] == g.lo[0] == 0            # the record's start: its initial state
+    empty = empty[1:]
     assert empty.size == 2 and np.all(g.lo[empty] == 95) and np.all(g.time[empty] == 94.5)
     assert not np.any((g.lo < 95) & (g.hi > 95))
     assert g.steps(0.01)[0, empty[0]] == pytest.approx(0.0)

@@ -59,7 +59,8 @@ class Grid:
 
     ``lo``, ``hi`` (n_nodes,): each node's window ``[lo, hi)`` (empty for the two nodes at a
     jump); ``time`` (n_nodes,): the node's time in samples (a window's centre, ``j - 0.5``
-    for a jump between samples ``j - 1`` and ``j``); ``index``: the sample nearest the node;
+    for a jump between samples ``j - 1`` and ``j``); ``index``: the sample nearest the node
+    (a split grid starts with an empty node at sample 0, where the initial state is);
     ``of_sample`` (n,): the node of each sample's window; ``uniform``: the regular grid (one
     step, :func:`regular`)."""
 
@@ -110,10 +111,18 @@ class Grid:
         mean, count = self.means(raw)
         out = np.where(count > 0, mean, fallback[self.index])
         empty = np.flatnonzero(self.hi == self.lo)
+        if empty.size and empty[0] == 0:          # the record's start: the first window's inputs
+            out[0] = out[1]
+            empty = empty[1:]
         left, right = empty[::2], empty[1::2]
         out[left] = out[left - 1]
         out[right] = out[right + 1]
         return out
+
+    @property
+    def n_jumps(self) -> int:
+        """The jumps the grid is split at (two empty nodes each)."""
+        return int(np.count_nonzero(self.hi[1:] == self.lo[1:]) // 2)
 
 
 def regular(n: int, stride: int) -> Grid:
@@ -166,7 +175,7 @@ def comparison_grid(raw: np.ndarray, stride: int) -> Grid:
     at = jumps(raw, int(MAX_JUMPS * -(-n // stride)))
     if not at.size:
         return regular(n, stride)
-    lo, hi, time = [], [], []
+    lo, hi, time = [0], [0], [0.0]               # the record's start, where its initial state is
     bounds = np.concatenate([[0], at, [n]])
     for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
         if k:                                  # the jump into this segment: two empty nodes

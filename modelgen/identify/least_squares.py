@@ -596,7 +596,7 @@ class OutputError(_LeastSquares):
         self.grid_ = _grid.comparison_grid(_raw_inputs(signals, self.law, inputs), stride)
         self.nodes_ = self.grid_.index
         if not self.grid_.uniform:                   # the grid split at the inputs' jumps
-            self.diagnostics_["n_input_jumps"] = int(np.count_nonzero(self.grid_.hi == self.grid_.lo) // 2)
+            self.diagnostics_["n_input_jumps"] = self.grid_.n_jumps
         self.smoothed_ = smoothed
         self.u_ = self._grid_inputs(signals, inputs, stride)
         self._set_targets(signals, smoothed, raw, stride)

@@ -29,10 +29,13 @@ from .least_squares import OutputError
 __all__ = ["TrendOutputError", "trend_basis"]
 
 
-def trend_basis(n: int, degree: int) -> np.ndarray:
+def trend_basis(n: int, degree: int, times=None) -> np.ndarray:
     """(n, degree): Legendre polynomials of degree 1 … ``degree`` on n equally spaced nodes
-    of [-1, 1]."""
+    of [-1, 1], or on the nodes' ``times`` mapped onto [-1, 1] (output error's grid split at
+    input jumps, whose nodes are not equally spaced)."""
     t = np.linspace(-1.0, 1.0, n) if n > 1 else np.zeros(1)
+    if times is not None and n > 1 and np.ptp(times) > 0:
+        t = 2.0 * (np.asarray(times, dtype=np.float64) - times[0]) / np.ptp(times) - 1.0
     return np.stack([legendre.legval(t, np.eye(degree + 1)[j]) for j in range(1, degree + 1)], axis=1)
 
 
@@ -61,7 +64,8 @@ class TrendOutputError(OutputError):
 
     def _extra0(self) -> np.ndarray:
         top = max(self._degrees())
-        self.basis_ = trend_basis(self.nodes_.size, top)
+        grid = getattr(self, "grid_", None)
+        self.basis_ = trend_basis(self.nodes_.size, top, None if grid is None or grid.uniform else grid.time)
         return np.concatenate([super()._extra0(), np.zeros(sum(self._degrees()))])
 
     def _trend_columns(self, m: int) -> np.ndarray:
