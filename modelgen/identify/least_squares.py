@@ -832,6 +832,7 @@ class OutputError(_LeastSquares):
         X, H = self.simulate(p)
         undefined = getattr(self, "undefined_", None)
         undefined = np.zeros(H.shape, dtype=bool) if undefined is None else undefined
+        undefined = undefined | (self.grid_.hi == self.grid_.lo)[None, :]    # nodes without samples
         H = np.where(undefined, np.nan, H)          # not defined there: neither compared nor traced
         if not np.all(np.isfinite(X)) or not np.all(np.isfinite(H) | undefined):
             self.status_, self.reason_ = "failed", "the fitted law diverges when simulated over the application"
