@@ -55,8 +55,10 @@ if "import_graph" not in sys.modules:
 START = ("modelgen.uq.study", "run_study", ("options",))
 #: climbs back up a layer (returns counted) the project allows on the options' way: the
 #: number measured now, so that it cannot grow unnoticed (issue 20 asks for 3; not met:
-#: each stage of the study that calls a helper of a lower layer and then goes on counts one)
-MAX_CLIMBS = 22
+#: each stage of the study that calls a helper of a lower layer and then goes on counts one;
+#: 24 since the data and identification stages read the laws' sympy-free facts from
+#: ``lawsim.facts``, a lower layer, where they read a sympy attribute before)
+MAX_CLIMBS = 24
 
 
 @dataclass

@@ -60,6 +60,7 @@ class Model:
         self.parameter_info: dict[str, Parameter] = dict(spec.parameters)
         self.parameters: dict[str, float] = {name: p.default for name, p in spec.parameters.items()}
         self._symbolic = None
+        self._facts = None
 
     def __repr__(self) -> str:
         return f"Model({self.name!r}, {self.path})"
@@ -80,6 +81,14 @@ class Model:
     def law(self):
         """The friction law (:class:`~modelgen.symbolic.derive.FrictionLaw`)."""
         return self.symbolic.friction_law
+
+    @property
+    def facts(self):
+        """The friction law's :class:`~modelgen.lawsim.facts.LawFacts` (sympy-free; cached on
+        disk beside the derivation, :func:`law_facts`)."""
+        if self._facts is None:
+            self._facts = law_facts(self.spec)
+        return self._facts
 
     def evaluator(self, backend: str = "auto"):
         """An evaluator of this model's steady state, MAD matrices and eigenvalues.
@@ -219,6 +228,81 @@ def _read_cached(path: Path, spec: ModelSpec):
     return None
 
 
+def facts_path(spec: ModelSpec) -> Path:
+    """Where the :class:`~modelgen.lawsim.facts.LawFacts` of ``spec``'s law are cached: keyed,
+    like the derivation, by the model files' hash, the symbolic code's source hash and the
+    sympy version (read from its installed metadata: sympy is not imported), and by the code
+    that builds and reads the facts."""
+    from importlib.metadata import version
+
+    from . import staleness
+    from .lawsim.facts import FACTS_VERSION
+
+    package = Path(__file__).resolve().parent
+    files = ("symbolic/derive.py", "symbolic/expressions.py", "symbolic/spec.py", "symbolic/similarity.py",
+             "lawsim/facts.py", "lawsim/unit.py", "identify/library.py")
+    code = staleness.inputs_hash((rel, package / rel) for rel in files)
+    key = f"{spec.name}-{spec.hash[:16]}-{code[:12]}-sympy{version('sympy')}-facts{FACTS_VERSION}.pickle"
+    return paths.cache_dir() / "symbolic" / key
+
+
+def law_facts(spec: ModelSpec):
+    """The :class:`~modelgen.lawsim.facts.LawFacts` of ``spec``'s friction law: read from the
+    cache (:func:`facts_path`; no sympy), else built from the derivation (:func:`_derive_cached`,
+    which builds them when it derives) and written there. An entry that does not unpickle or
+    holds anything but this law's facts is built again."""
+    from .lawsim.facts import LawFacts
+
+    path = facts_path(spec)
+    if str(path) in _MEMORY:
+        return _MEMORY[str(path)]
+    facts = None
+    if path.is_file():
+        try:
+            with path.open("rb") as handle:
+                facts = pickle.load(handle)
+        except Exception:  # truncated, garbled, from an incompatible version: built again
+            facts = None
+        if not (isinstance(facts, LawFacts) and facts.name == spec.law.name
+                and facts.parameter_names == tuple(_law_parameter_names(spec))):
+            facts = None
+    if facts is None:
+        facts = _build_facts(spec, path)
+    facts.spec, facts.loader = spec, friction_law_of
+    _MEMORY[str(path)] = facts
+    return facts
+
+
+def friction_law_of(spec: ModelSpec):
+    """The :class:`~modelgen.symbolic.derive.FrictionLaw` of ``spec`` (derived or read from the
+    cache; imports sympy): how a law's facts reach their symbolic form."""
+    return _derive_cached(spec).friction_law
+
+
+def store_facts(facts) -> None:
+    """Write ``facts`` (:func:`law_facts`'s, with what was added to them since: the
+    identification's library) to their cache entry again."""
+    if facts.spec is None:
+        return
+    with contextlib.suppress(OSError):       # an unwritable cache only costs time
+        write_bytes(facts_path(facts.spec), pickle.dumps(facts, protocol=pickle.HIGHEST_PROTOCOL), fsync=False)
+
+
+def _law_parameter_names(spec: ModelSpec) -> tuple:
+    return tuple(getattr(spec.law, "parameters", {}) or ())
+
+
+def _build_facts(spec: ModelSpec, path: Path):
+    from .lawsim.facts import build
+
+    symbolic = _derive_cached(spec)
+    if str(path) in _MEMORY:                      # built by the derivation just made
+        return _MEMORY[str(path)]
+    facts = build(symbolic.friction_law, spec, symbolic=symbolic)
+    store_facts(facts)
+    return facts
+
+
 def _derive_cached(spec: ModelSpec):
     from .symbolic.derive import derive
 
@@ -232,6 +316,9 @@ def _derive_cached(spec: ModelSpec):
             write_bytes(path, pickle.dumps(symbolic, protocol=pickle.HIGHEST_PROTOCOL), fsync=False)
         except OSError:
             pass  # an unwritable cache only costs time
+        _MEMORY[str(path)] = symbolic
+        if not facts_path(spec).is_file():       # the law's facts are built with the derivation
+            law_facts(spec)
     _MEMORY[str(path)] = symbolic
     return symbolic
 

@@ -37,16 +37,23 @@ DIMENSIONS = ("quantity", "time")
 
 def needs_similarity(law) -> bool:
     """True when the law's parameters can depend on the operating point (it has inputs)."""
-    return bool(law.inputs)
+    return bool(law.input_names)
 
 
 def require_similarity(law) -> dict:
-    """The law's similarity declaration, or a one-line refusal naming the law file."""
-    if law.similarity is None:
-        raise UserError(f"friction law {law.name!r} has inputs ({', '.join(s.name for s in law.inputs)}) but "
+    """The law's similarity declaration, or a one-line refusal naming the law file (of its
+    :class:`~modelgen.lawsim.facts.LawFacts`: ``{"exponents": ..., "text": ...}``, no expression)."""
+    from ..lawsim.facts import LawFacts
+
+    exponents = law.similarity_exponents if isinstance(law, LawFacts) else \
+        (None if law.similarity is None else law.similarity["exponents"])
+    if exponents is None:
+        raise UserError(f"friction law {law.name!r} has inputs ({', '.join(law.input_names)}) but "
                         "declares no [similarity]: the study cannot map its tribometer parameters to the model "
                         "(declare the matched quantity and every parameter's exponents, docs/model-files.md)",
                         source=law.source or None)
+    if isinstance(law, LawFacts):
+        return {"exponents": exponents, "text": law.similarity_text}
     return law.similarity
 
 
@@ -92,12 +99,13 @@ def scale_factor(q_model: float, q_ref: float) -> float:
 
 
 def matched_quantity(law):
-    """``q(inputs)`` as a NumPy function of the law's inputs (keyword arrays by input name)."""
-    import sympy
+    """``q(inputs)`` as a NumPy function of the law's inputs (keyword arrays by input name),
+    lambdified once with the law's facts (:func:`modelgen.lawsim.facts.facts_of`)."""
+    from ..lawsim.facts import facts_of
 
-    expr = require_similarity(law)["quantity"]
-    fn = sympy.lambdify(list(law.inputs), expr, modules="numpy")
-    names = [s.name for s in law.inputs]
+    require_similarity(law)
+    facts = facts_of(law)
+    fn, names = facts.functions["quantity"], list(facts.input_names)
     return lambda values: np.asarray(fn(*(values[n] for n in names)), dtype=np.float64)
 
 
@@ -107,12 +115,12 @@ def application_quantity(app, law, quantity=None) -> float:
         return float("nan")
     quantity = quantity or matched_quantity(law)
     values = {}
-    for sym in law.inputs:
-        column = law.measured.get(sym.name, sym.name)
+    for name in law.input_names:
+        column = law.measured.get(name, name)
         if not hasattr(app, column):
-            raise UserError(f"key 'measured.{sym.name}': column {column!r} is not a measured signal",
+            raise UserError(f"key 'measured.{name}': column {column!r} is not a measured signal",
                             source=law.source or None)
-        values[sym.name] = np.asarray(getattr(app, column), dtype=np.float64)
+        values[name] = np.asarray(getattr(app, column), dtype=np.float64)
     q = quantity(values)
     q = q[np.isfinite(q)]
     return float(np.mean(q)) if q.size else float("nan")
@@ -135,29 +143,24 @@ def operating_point(model, evaluator=None) -> dict:
     mechanics' ``[operating_point]`` at the steady state of the model's ``evaluator`` (None:
     one built for this call, ``model.evaluator()``).
     """
-    import sympy
-
-    symbolic = model.symbolic
-    law = symbolic.friction_law
-    if symbolic.operating_point is None:
+    facts = model.facts
+    point = facts.operating_point
+    if point is None:
         raise UserError(f"mechanics of {model.name!r} declares no [operating_point]: the study does not know "
                         "where to evaluate the friction law (docs/model-files.md)",
                         source=str(model.spec.mechanics.path))
-    missing = [s.name for s in law.inputs if s.name not in symbolic.operating_point]
+    missing = [s for s in facts.input_names if s not in point]
     if missing:
         raise UserError(f"key 'operating_point.quantities': the law uses {missing[0]!r}, which the operating "
                         f"point does not list", source=str(model.spec.mechanics.path))
     eq = (evaluator if evaluator is not None else model.evaluator()).equilibrium({})
     namespace = {f"{name}_0": float(np.asarray(value).ravel()[0]) for name, value in eq.items()}
     namespace.update(model.parameters)
-    inputs = {}
-    for name, expr in symbolic.operating_point.items():
-        symbols = sorted(expr.free_symbols, key=lambda x: x.name)
-        fn = sympy.lambdify(symbols, expr, modules="numpy")
-        inputs[name] = float(fn(*(namespace[s.name] for s in symbols)))
+    inputs = {name: float(fn(*(namespace[s] for s in names))) for name, (names, fn) in point.items()}
     out = {"inputs": inputs}
-    if law.similarity is not None:
-        out["q"] = float(matched_quantity(law)({k: np.float64(inputs[k]) for k in (s.name for s in law.inputs)}))
+    quantity = facts.functions["quantity"]
+    if quantity is not None:                       # matched_quantity's function, at the operating point
+        out["q"] = float(np.asarray(quantity(*(np.float64(inputs[k]) for k in facts.input_names)), dtype=np.float64))
     return out
 
 
@@ -169,7 +172,7 @@ def _matrix_operating_point(model: FEModel, evaluator=None) -> dict:
 
     law = model.law
     values = operating_values(model, np.array([[v] for v in model.parameters.values()], dtype=np.float64))
-    inputs = {s.name: float(values[s.name][0]) for s in law.inputs}
+    inputs = {name: float(values[name][0]) for name in law.input_names}
     bad = [k for k, v in inputs.items() if not np.isfinite(v)]
     if bad:
         raise UserError(f"the operating point of {model.name!r} at its default parameters is not valid "

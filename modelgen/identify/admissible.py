@@ -7,7 +7,8 @@ symbolically from the law (``FrictionLaw.admissible["jacobian"]``); nothing here
 particular law. :func:`violations` lists what a parameter set breaks, in words;
 :func:`law_eigenvalue` is the largest real part of the law's own eigenvalues.
 
-Everything is evaluated with functions lambdified once per process and law.
+Everything is evaluated with the functions lambdified once per law with its facts
+(:class:`modelgen.lawsim.facts.LawFacts`: cached with the derivation, no sympy on a warm run).
 """
 
 from __future__ import annotations
@@ -16,63 +17,48 @@ import math
 
 import numpy as np
 
-_FUNCTIONS: dict = {}
-_KEYS: dict = {}   # id(law) -> (law, key): the printed key once per law object, not per call
+def _facts(law):
+    """The law's sympy-free facts (:func:`modelgen.lawsim.facts.facts_of`): its names, region
+    and the functions lambdified once from its expressions."""
+    from ..lawsim.facts import facts_of
 
-
-def _key(law) -> tuple:
-    """The cache key of ``law``: its name and printed expressions (printing a sympy matrix
-    costs milliseconds, so it is done once per law object)."""
-    held = _KEYS.get(id(law))
-    if held is not None and held[0] is law:
-        return held[1]
-    spec = law.admissible or {}
-    key = (law.name, tuple(str(p) for p in law.params), str(law.rates), str(spec.get("jacobian")),
-           tuple((reason, str(expr)) for reason, expr in spec.get("conditions", [])))
-    if len(_KEYS) > 256:
-        _KEYS.clear()
-    _KEYS[id(law)] = (law, key)
-    return key
+    return facts_of(law)
 
 
 def _functions(law):
-    """``(conditions, jacobian, rates)`` numpy functions of the sympy law (cached)."""
-    import sympy as sp
+    """``(conditions, jacobian, rates)`` numpy functions of the law (built once with its facts)."""
+    fns = _facts(law).functions
+    return fns["conditions"], fns["jacobian"], fns["relax_rates"]
 
-    spec = law.admissible or {}
-    key = _key(law)
-    if key not in _FUNCTIONS:
-        params = list(law.params)
-        args = params + list(law.inputs) + list(law.states)
-        conditions = [(reason, sp.lambdify(params, expr, modules="numpy"))
-                      for reason, expr in spec.get("conditions", [])]
-        jac = spec.get("jacobian")
-        jacobian = sp.lambdify(args, jac.tolist(), modules="numpy") if jac is not None and jac.rows else None
-        depends = bool(jac is not None and jac.rows and jac.free_symbols & set(law.states))
-        rates = sp.lambdify(args, list(law.rates), modules="numpy") if depends else None
-        _FUNCTIONS[key] = (conditions, jacobian, rates)
-    return _FUNCTIONS[key]
+
+def _region(law) -> dict:
+    """The ``[admissible]`` bounds, relax and number of conditions of the law."""
+    return _facts(law).admissible_plain
 
 
 def table(law) -> bool:
     """Whether the law file declares an admissible region (``[admissible]`` bounds, conditions
     or relax)."""
-    spec = getattr(law, "admissible", None) or {}
-    return bool(spec.get("bounds") or spec.get("conditions") or spec.get("relax"))
+    spec = _region(law)
+    return bool(spec["bounds"] or spec["n_conditions"] or spec["relax"])
 
 
 def _bare_coefficient(law) -> str | None:
     """The parameter that is the law's coefficient of friction itself (Coulomb's ``mu``), or
     None."""
-    name = str(getattr(law, "coefficient", ""))
-    return name if name in {str(p) for p in getattr(law, "params", ())} else None
+    facts = _facts(law)
+    name = facts.coefficient_text
+    return name if name in set(facts.parameter_names) else None
 
 
 def declared(law) -> bool:
     """Whether :func:`outside` has anything to check for ``law``: its declared region
     (:func:`table`) or a parameter that is its coefficient of friction, which every law holds
     to :func:`coefficient_range` whatever its file declares."""
-    return table(law) or _bare_coefficient(law) is not None
+    facts = _facts(law)
+    spec = facts.admissible_plain
+    return bool(spec["bounds"] or spec["n_conditions"] or spec["relax"]) \
+        or facts.coefficient_text in set(facts.parameter_names)
 
 
 def _steady_states(law, p: list, u: list, start: np.ndarray, rates) -> np.ndarray:
@@ -95,9 +81,10 @@ def law_eigenvalue(law, params: dict, inputs: dict, states: dict | None = None) 
     _, jacobian, rates = _functions(law)
     if jacobian is None:
         return float("nan")
-    p = [float(params.get(str(s), np.nan)) for s in law.params]
-    u = [float(inputs.get(str(s), np.nan)) for s in law.inputs]
-    x = np.array([float((states or {}).get(str(s), 1.0)) for s in law.states])
+    facts = _facts(law)
+    p = [float(params.get(s, np.nan)) for s in facts.parameter_names]
+    u = [float(inputs.get(s, np.nan)) for s in facts.input_names]
+    x = np.array([float((states or {}).get(s, 1.0)) for s in facts.state_names])
     if rates is not None:
         x = _steady_states(law, p, u, x, rates)
     with np.errstate(all="ignore"):
@@ -112,9 +99,9 @@ def violations(law, params: dict, inputs: dict | None = None, states: dict | Non
     """What ``params`` (name -> value, the law's units) break of the law's admissible region,
     one phrase each (empty: admissible). ``inputs``: the operating point of the relax
     check (name -> value); ``skip``: parameters not checked (held fixed)."""
-    spec = getattr(law, "admissible", None) or {}
+    spec = _region(law)
     out = []
-    for name, (lo, hi) in spec.get("bounds", {}).items():
+    for name, (lo, hi) in spec["bounds"].items():
         value = float(params.get(name, np.nan))
         if name in skip or not math.isfinite(value):
             continue
@@ -123,13 +110,13 @@ def violations(law, params: dict, inputs: dict | None = None, states: dict | Non
         elif value > hi:
             out.append(f"{name} = {value:.4g} > {hi:g}")
     conditions, _, _ = _functions(law)
-    values = [float(params.get(str(s), np.nan)) for s in law.params]
+    values = [float(params.get(s, np.nan)) for s in _facts(law).parameter_names]
     for reason, fn in conditions:
         with np.errstate(all="ignore"):
             ok = float(fn(*values)) > 0
         if not ok:
             out.append(reason)
-    if spec.get("relax") and inputs is not None:
+    if spec["relax"] and inputs is not None:
         lam = law_eigenvalue(law, params, inputs, states)
         if not lam < 0:
             out.append(f"the law's own dynamics do not relax (largest eigenvalue of its state Jacobian "
@@ -139,9 +126,8 @@ def violations(law, params: dict, inputs: dict | None = None, states: dict | Non
 
 def project(law, params: dict) -> dict:
     """A start inside the bounds: parameters outside them replaced by their defaults."""
-    spec = getattr(law, "admissible", None) or {}
     out = dict(params)
-    for name, (lo, hi) in spec.get("bounds", {}).items():
+    for name, (lo, hi) in _region(law)["bounds"].items():
         value = out.get(name, np.nan)
         if not (math.isfinite(value) and lo <= value <= hi):
             out[name] = law.defaults.get(name, value)
@@ -164,17 +150,17 @@ def outside(law, params: dict, signs_only: bool = False) -> list[str]:
     the law's defaults. ``signs_only``: only bounds at 0 (a parameter's sign), which hold in
     model units as in the law's since the similarity factors are positive — for values
     given in model units."""
-    spec = getattr(law, "admissible", None) or {}
-    names = [str(s) for s in law.params]
+    spec = _region(law)
+    names = list(_facts(law).parameter_names)
     n = max([np.size(v) for v in params.values()] or [1])
     values = {k: np.broadcast_to(np.asarray(params.get(k, law.defaults.get(k, np.nan)), dtype=np.float64), (n,))
               for k in names}
     out = np.full(n, "", dtype=object)
-    for name, (lo, hi) in spec.get("bounds", {}).items():
+    for name, (lo, hi) in spec["bounds"].items():
         value = values.get(name)
         if value is not None and not (signs_only and 0.0 not in (lo, hi)):
             _mark_range(out, value, lo, hi, name)
-    if spec.get("conditions") and not signs_only:
+    if spec["n_conditions"] and not signs_only:
         conditions, _, _ = _functions(law)
         for reason, fn in conditions:
             with np.errstate(all="ignore"):
@@ -193,7 +179,7 @@ def refuse_given(law, given: dict, option: str = "--set") -> None:
     parameter (a UserError, exit 2)."""
     from ..errors import UserError
 
-    mine = {k: float(v) for k, v in given.items() if k in {str(s) for s in law.params}}
+    mine = {k: float(v) for k, v in given.items() if k in set(_facts(law).parameter_names)}
     if not mine:
         return
     why = outside(law, mine, signs_only=True)[0]
@@ -210,9 +196,6 @@ def refuse_given(law, given: dict, option: str = "--set") -> None:
 
 # --- what every friction law must meet, declared region or not --------------------------
 
-_COEFFICIENTS: dict = {}
-
-
 def coefficient_range(law) -> tuple[float, float]:
     """The values a coefficient of friction may take: the law file's ``[fit] ranges
     coefficient``, else the measurement reader's physical range [0, 2]."""
@@ -225,19 +208,11 @@ def coefficient_range(law) -> tuple[float, float]:
 
 def _coefficient_functions(law):
     """``(coefficient, rates, names)`` numpy functions of (params, inputs, states) and those
-    names (cached; rates None for a law without states; coefficient None when it uses other
-    symbols)."""
-    import sympy as sp
-
-    key = (_key(law), str(law.coefficient))
-    if key not in _COEFFICIENTS:
-        args = list(law.params) + list(law.inputs) + list(law.states)
-        expr = sp.sympify(law.coefficient)
-        coefficient = sp.lambdify(args, expr, modules="numpy") if expr.free_symbols <= set(args) else None
-        rates = sp.lambdify(args, list(law.rates), modules="numpy") if law.states else None
-        names = tuple(tuple(str(s) for s in group) for group in (law.params, law.inputs, law.states))
-        _COEFFICIENTS[key] = (coefficient, rates, names)
-    return _COEFFICIENTS[key]
+    names (built once with the law's facts; rates None for a law without states; coefficient
+    None when it uses other symbols)."""
+    facts = _facts(law)
+    names = (facts.parameter_names, facts.input_names, facts.state_names)
+    return facts.functions["coefficient"], facts.functions["rates"], names
 
 
 def _column(values, k: int) -> np.ndarray:
@@ -300,7 +275,7 @@ def steady_coefficients(law, params: dict, inputs: dict, states: dict | None = N
     with np.errstate(all="ignore"):
         if rates is not None:
             x = _batched_steady(law, rates, p, u, x)
-        value = np.asarray(coefficient(*p, *u, *x), dtype=np.complex128) if x.size or not law.states \
+        value = np.asarray(coefficient(*p, *u, *x), dtype=np.complex128) if x.size or not snames \
             else np.full(k, np.nan)
     value = np.broadcast_to(value, (k,))
     real = value.real.copy()

@@ -89,9 +89,10 @@ class LawSimulator:
 
 
 def simulator(law) -> LawSimulator:
-    """Build a :class:`LawSimulator` from a ``FrictionLaw`` (symbolic core)."""
-    return LawSimulator(name=law.name, states=tuple(s.name for s in law.states),
-                        inputs=tuple(s.name for s in law.inputs), params=tuple(p.name for p in law.params), law=law)
+    """Build a :class:`LawSimulator` from a ``FrictionLaw`` (symbolic core) or its
+    :class:`~modelgen.lawsim.facts.LawFacts` (then no sympy is needed where the law's unit is cached)."""
+    return LawSimulator(name=law.name, states=tuple(law.state_names), inputs=tuple(law.input_names),
+                        params=tuple(law.parameter_names), law=law)
 
 
 def bias_band(measured: np.ndarray, simulated: np.ndarray) -> tuple[float, float]:

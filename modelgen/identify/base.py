@@ -88,8 +88,9 @@ def coerce_options(cls, options, kind: str):
 class PreparedLaw:
     """What a fit needs from a ``FrictionLaw``, derived once; picklable.
 
-    ``law``: the symbolic law itself (sympy; casadi graphs are rebuilt from it per
-    process); ``library``: the known-structure library when every rate is polynomial
+    ``law``: the law's :class:`~modelgen.lawsim.facts.LawFacts` (sympy-free; the symbolic
+    law, from which casadi graphs are rebuilt per process, is loaded from it on first use)
+    or the symbolic law itself; ``library``: the known-structure library when every rate is polynomial
     in states and inputs (else None, ``library_error`` says why); ``simulator``: the
     law simulator (laws with states).
     """
@@ -155,30 +156,28 @@ class PreparedLaw:
 
 
 def prepare(law) -> PreparedLaw:
-    """Derive the library and simulator of a ``FrictionLaw`` once (idempotent)."""
-    from modelgen.errors import UserError
-
+    """Derive the library and simulator of a ``FrictionLaw`` once (idempotent). Given the
+    law's :class:`~modelgen.lawsim.facts.LawFacts` (:func:`modelgen.model.law_facts`), its
+    library is the one built with them, and nothing here imports sympy."""
+    from ..lawsim.facts import LawFacts
     from . import bands as _bands
-    from . import library as _library
 
     if isinstance(law, PreparedLaw):
         return law
-    states = tuple(s.name for s in law.states)
-    library, why = None, ""
-    if states:
-        try:
-            library = _library.known_structure(law)
-        except UserError as exc:
-            why = str(exc)
-    outputs = {name: column for name, (column, _) in getattr(law, "outputs", {}).items()}
+    states = tuple(law.state_names)
+    library, why = _library_of(law) if states else (None, "")
+    if isinstance(law, LawFacts):
+        outputs = dict(law.output_columns)
+    else:
+        outputs = {name: column for name, (column, _) in getattr(law, "outputs", {}).items()}
     fit = getattr(law, "fit", None)
     return PreparedLaw(
         name=law.name,
-        params=tuple(p.name for p in law.params),
+        params=tuple(law.parameter_names),
         states=states,
-        inputs=tuple(s.name for s in law.inputs),
+        inputs=tuple(law.input_names),
         measured=dict(law.measured),
-        coefficient=str(law.coefficient),
+        coefficient=law.coefficient_text if isinstance(law, LawFacts) else str(law.coefficient),
         library=library,
         simulator=_bands.simulator(law) if states else None,
         law=law,
@@ -196,6 +195,28 @@ def prepare(law) -> PreparedLaw:
         source=getattr(law, "source", ""),
         ranges=dict(getattr(fit, "ranges", {}) or {}),
     )
+
+
+def _library_of(law) -> tuple:
+    """``(known-structure library or None, why not)`` of a law with states."""
+    from modelgen.errors import UserError
+
+    from ..lawsim.facts import LawFacts
+    from . import library as _library
+
+    if isinstance(law, LawFacts):
+        if law.library is None and law.library_error is None:   # built once, then kept with the facts
+            from ..model import store_facts
+
+            law.library, law.library_error = _library_of(law.symbolic)
+            if law.library is not None:
+                law.library.compile_parameter_map()
+            store_facts(law)
+        return law.library, law.library_error or ""
+    try:
+        return _library.known_structure(law), ""
+    except UserError as exc:
+        return None, str(exc)
 
 
 #: the columns of the measurement reader a law's ``[measured]`` may name (docs/data.md)

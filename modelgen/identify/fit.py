@@ -284,8 +284,10 @@ def _fitted_coefficient(est: Estimator, law: PreparedLaw):
     samples are not judged."""
     trace = est.trace_ or {}
     simulated = trace.get("simulated") or {}
-    for name, (_, expr) in (getattr(law.law, "outputs", None) or {}).items():
-        if name in simulated and str(expr) == law.coefficient:
+    from ..lawsim.facts import output_texts
+
+    for name, text in output_texts(law.law).items():
+        if name in simulated and text == law.coefficient:
             values = np.asarray(simulated[name], dtype=np.float64)
             return values[np.isfinite(values)] if est.diagnostics_.get("n_undefined") else values
     return None

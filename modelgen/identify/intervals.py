@@ -97,12 +97,34 @@ _FORMS: dict = {}
 
 
 def parameter_forms(library) -> list[Form]:
-    """The :class:`Form` of every parameter of a known-structure library (cached per map)."""
+    """The :class:`Form` of every parameter of a known-structure library (cached per map;
+    those the library holds, :meth:`~.library.Library.compile_parameter_map`, without sympy)."""
+    held = getattr(library, "_forms", None)
+    if held is not None:
+        return held
     key = (tuple(library.parameters), tuple(library.parameter_map[p] for p in library.parameters),
            tuple(r.size for r in library.rates))
     if key not in _FORMS:
         _FORMS[key] = _derive_forms(library)
     return _FORMS[key]
+
+
+def portable_forms(library) -> list[Form] | None:
+    """:func:`parameter_forms` with every callable as generated NumPy source
+    (:class:`~modelgen.lawsim.facts.SourceFunction`: picklable, no sympy where it runs);
+    None when a callable cannot be held so."""
+    from dataclasses import replace
+
+    from ..lawsim.facts import SourceFunction
+
+    def portable(fn):
+        return None if fn is None else SourceFunction.of(fn)
+
+    forms = [form if form.affine else replace(form, num=portable(form.num), den=portable(form.den),
+                                              num_grad=portable(form.num_grad), den_grad=portable(form.den_grad))
+             for form in parameter_forms(library)]
+    held = [f for form in forms for f in (form.num, form.den, form.num_grad, form.den_grad) if f is not None]
+    return forms if all(isinstance(f, SourceFunction) for f in held) else None
 
 
 def _derive_forms(library) -> list[Form]:

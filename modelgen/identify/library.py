@@ -80,9 +80,36 @@ class Library:
     _compiled: object = field(default=None, repr=False, compare=False)
 
     def __getstate__(self):
+        from ..lawsim.facts import SourceFunction
+
         state = dict(self.__dict__)
-        state["_compiled"] = None
+        if not isinstance(state["_compiled"], SourceFunction):   # its source travels; a function does not
+            state["_compiled"] = None
         return state
+
+    def compile_parameter_map(self) -> None:
+        """Hold the coefficient -> parameter map, and the parameters' forms of the profile
+        intervals (:func:`.intervals.parameter_forms`), as generated NumPy source
+        (:class:`~modelgen.lawsim.facts.SourceFunction`, picklable), so that neither
+        :meth:`to_parameters` nor the intervals need sympy in any process the library is sent to."""
+        from ..lawsim.facts import SourceFunction
+
+        if self.parameters and not isinstance(self._compiled, SourceFunction):
+            self._compiled = SourceFunction.of(self._parameter_function())
+        if self.parameters:
+            from .intervals import portable_forms
+
+            forms = portable_forms(self)
+            if forms is not None:
+                self.__dict__["_forms"] = forms
+
+    def _parameter_function(self):
+        import sympy
+
+        symbols = [sympy.Symbol(self.coefficient_symbol(j, k))
+                   for j, rate in enumerate(self.rates) for k in range(rate.size)]
+        exprs = [sympy.sympify(self.parameter_map[p]) for p in self.parameters]
+        return sympy.lambdify(symbols, exprs, modules="numpy")
 
     def term_names(self, j: int) -> list[str]:
         """Names of the candidate terms of rate ``j``."""
@@ -105,13 +132,7 @@ class Library:
             raise ValueError(f"library {self.name!r} has no parameter map")
         fn = self._compiled
         if fn is None:
-            import sympy
-
-            symbols = [sympy.Symbol(self.coefficient_symbol(j, k))
-                       for j, rate in enumerate(self.rates) for k in range(rate.size)]
-            exprs = [sympy.sympify(self.parameter_map[p]) for p in self.parameters]
-            fn = sympy.lambdify(symbols, exprs, modules="numpy")
-            self._compiled = fn
+            fn = self._compiled = self._parameter_function()
         flat = np.concatenate([np.asarray(c, dtype=np.float64) for c in coefficients], axis=-1)
         with np.errstate(divide="ignore", invalid="ignore"):
             out = fn(*np.moveaxis(flat, -1, 0))

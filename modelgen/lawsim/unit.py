@@ -266,9 +266,12 @@ def law_unit(law) -> LawUnit:
     if isinstance(law, LawUnit):
         return law
     derive = sys.modules.get("modelgen.symbolic.derive")      # not imported: law is no FrictionLaw
-    if derive is not None and isinstance(law, derive.FrictionLaw):
+    if "unit_content" in getattr(law, "__dict__", {}):
+        # a law's facts (modelgen.lawsim.facts.LawFacts): their content key kept, no sympy here
+        source, content, symbolic = str(law.source or ""), law.unit_content, law
+    elif derive is not None and isinstance(law, derive.FrictionLaw):
         source = str(law.source or "")
-        content = b"law expressions\0" + _srepr(law).encode()
+        content = law_content(law)
         symbolic = law
     else:
         from ..symbolic.spec import LawSpec, read_law
@@ -281,6 +284,11 @@ def law_unit(law) -> LawUnit:
     if key not in _UNITS:
         _UNITS[key] = _build(symbolic, source, key)
     return _UNITS[key]
+
+
+def law_content(law) -> bytes:
+    """The content a ``FrictionLaw``'s unit is keyed by (its printed expressions)."""
+    return b"law expressions\0" + _srepr(law).encode()
 
 
 def _srepr(law) -> str:
@@ -299,6 +307,8 @@ def _build(symbolic, source: str, key: str) -> LawUnit:
         module = _load(path, key)
         if module is not None:
             return _from_module(module, source, key, path)
+    if not isinstance(symbolic, LawSpec) and hasattr(symbolic, "unit_content"):
+        symbolic = symbolic.symbolic        # LawFacts: the symbolic law, only to generate the unit
     if isinstance(symbolic, LawSpec):
         from ..symbolic.derive import friction_law
 

@@ -97,9 +97,9 @@ def similarity(apps, model, evaluator, choice: str = DEFAULT_CHOICE) -> Similari
     from ..data import scaling
 
     check_choice(choice)
-    law = model.law
+    law = _law(model)
     n = len(apps)
-    if choice == "model" and law.similarity is None:
+    if choice == "model" and not _declares_similarity(law):
         return Similarity(choice, np.ones(n), None, np.full(n, np.nan), None, _entry_model_only(model))
     sim = scaling.require_similarity(law)
     point = scaling.operating_point(model, evaluator)
@@ -116,7 +116,7 @@ def similarity(apps, model, evaluator, choice: str = DEFAULT_CHOICE) -> Similari
     else:
         s = np.ones(n)
     mapped = ", ".join(_mapped(name, e) for name, e in sim["exponents"].items()
-                       if name in {str(p) for p in law.params})
+                       if name in set(law.parameter_names))
     p_ref = q_median if choice != "model" else q_model
     entry = {"s": s_median if choice != "model" else 1.0, "r_ref_model": q_model, "p_ref_tribometer_w": p_ref,
              "model": model.name, "quantity": sim["text"], "operating_point": point["inputs"],
@@ -172,7 +172,55 @@ def steady_coefficient(model, params: dict, evaluator=None) -> np.ndarray:
     state of the model (its states there, and its inputs at the mechanics'
     ``[operating_point]``); NaN where the steady state is invalid.
     """
+    facts = _law(model)
+    if not hasattr(facts, "coefficient_symbols"):
+        return _symbolic_steady_coefficient(model, params, evaluator)
+    n = len(next(iter(params.values()))) if params else 1
+    values = {k: np.broadcast_to(np.asarray(v, dtype=np.float64), (n,)) for k, v in model.parameters.items()}
+    values.update({k: np.asarray(v, dtype=np.float64).reshape(n) for k, v in params.items()})
+    names = facts.coefficient_symbols
+    fn = facts.functions["steady_coefficient"]
+    if set(names) <= set(values):                    # a bare parameter (Coulomb): no steady state needed
+        return np.broadcast_to(np.asarray(fn(*(values[s] for s in names)), dtype=np.float64), (n,)).copy()
+    eq = (evaluator if evaluator is not None else model.evaluator()).equilibrium(params)
+    namespace = dict(values)
+    namespace.update({f"{k}_0": np.asarray(v, dtype=np.float64).reshape(n) for k, v in eq.items()})
+    namespace.update({z: namespace[f"{z}_0"] for z in facts.state_names if f"{z}_0" in namespace})
+    inputs = set(facts.input_names)
+    if inputs & set(names):
+        point = facts.operating_point
+        if point is None or not inputs <= set(point):
+            raise UserError(f"mechanics of {model.name!r} declares no [operating_point] for the law's inputs: the "
+                            "steady coefficient of friction cannot be evaluated (docs/model-files.md)",
+                            source=str(model.spec.mechanics.path))
+        for name in inputs:
+            args, f = point[name]
+            namespace[name] = np.broadcast_to(np.asarray(f(*(namespace[s] for s in args)), dtype=np.float64), (n,))
+    return np.broadcast_to(np.asarray(fn(*(namespace[s] for s in names)), dtype=np.float64), (n,)).copy()
+
+
+def _law(model):
+    """The model's law: its sympy-free facts where it keeps them (:func:`.tasks.law_of`)."""
+    from .tasks import law_of
+
+    return law_of(model)
+
+
+def _exponents(law) -> dict | None:
+    """The law's ``[similarity]`` exponents (of its facts or its symbolic form), None without one."""
+    if hasattr(law, "unit_content"):
+        return law.similarity_exponents
+    return None if law.similarity is None else law.similarity["exponents"]
+
+
+def _declares_similarity(law) -> bool:
+    return _exponents(law) is not None
+
+
+def _symbolic_steady_coefficient(model, params: dict, evaluator=None) -> np.ndarray:
+    """:func:`steady_coefficient` of a model that keeps no law facts (its symbolic law)."""
     import sympy
+
 
     law = model.law
     n = len(next(iter(params.values()))) if params else 1
@@ -240,7 +288,7 @@ def reference_sweep(ms, sim: Similarity, points: int = REFERENCE_POINTS) -> dict
     """
     from ..data import scaling
 
-    law = ms.model.law
+    law = _law(ms.model)
     if sim.q_model is None:
         return {"available": False, "reason": f"law {law.name!r} declares no [similarity]"}
     usable = np.isfinite(ms.nominal) & np.isfinite(sim.q_applications) & (sim.q_applications > 0)
@@ -287,11 +335,11 @@ def time_scale_sweep(ms, s: np.ndarray, frozen: np.ndarray | None = None,
     """
     from ..data import scaling
 
-    law = ms.model.law
-    if not law.states:
+    law = _law(ms.model)
+    if not law.state_names:
         return {"available": False, "reason": f"law {law.name!r} has no states: its coefficient follows the "
                                               "mechanics instantly, there is no rate to scale"}
-    if law.similarity is None:
+    if not _declares_similarity(law):
         return {"available": False, "reason": f"law {law.name!r} declares no [similarity] time exponents: the "
                                               "study does not know how its rates scale (docs/model-files.md)"}
     usable = np.isfinite(ms.nominal)
@@ -309,7 +357,7 @@ def time_scale_sweep(ms, s: np.ndarray, frozen: np.ndarray | None = None,
     out = {"available": True, "factors": [float(f) for f in factors], "p_stable": p, "n_valid": n_valid,
            "max_real": {k: [st[k] for st in stats] for k in ("median", "q05", "q95", "mean")},
            "n_applications": int(usable.sum()),
-           "exponents": {k: e["time"] for k, e in law.similarity["exponents"].items()
+           "exponents": {k: e["time"] for k, e in _exponents(law).items()
                          if k in set(ms.parameter_names) and e["time"]},
            "frozen_limit": None,
            "method": "rates f times faster relative to the mechanics through the law file's time exponents "

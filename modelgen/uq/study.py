@@ -228,7 +228,7 @@ def _analyse(model, records: list[AppRecord], opts: StudyOptions, s, step) -> Mo
     law has no valid equilibrium is marked failed with the step's reason. ``s``: the scale
     factor, None (law without inputs), a number or one per application (n,)."""
     law = law_of(model)
-    names = tuple(str(p) for p in law.params)
+    names = tuple(law.parameter_names)
     grid = fuzzy.Grid(len(law.bands), opts.alphas)
     n, P = len(records), len(grid)
     scale = np.broadcast_to(np.asarray(1.0 if s is None else s, dtype=np.float64), (n,)).copy()
@@ -247,8 +247,8 @@ def _analyse(model, records: list[AppRecord], opts: StudyOptions, s, step) -> Mo
     params_model = _nominal_model_parameters(model_flat, names, idx, P, grid.peak, nominal)
     units = {k: model.parameter_info[k].unit for k in names if k in model.parameter_info}
     return ModelStudy(model.name, label_of(model), law.name, names, units, records, grid, values,
-                      nominal, lower, upper, params_model, bands=tuple(law.bands), law_states=len(law.states),
-                      law_inputs=len(law.inputs),
+                      nominal, lower, upper, params_model, bands=tuple(law.bands), law_states=len(law.state_names),
+                      law_inputs=len(law.input_names),
                       output_units={k: law.units.get(k, "") for k in law.bands}, scale=scale,
                       fe=step if hasattr(step, "summary") else None, model=model,
                       evaluator=getattr(step, "evaluator", None))
@@ -346,7 +346,7 @@ def _mark_unstable_laws(law, records, nominal, values, raw, scale, peak, names, 
     is left out (NaN). Laws without states, and stability steps without a state matrix
     (matrix models), are not checked here (their fits are checked at the tribometer's
     operating point). Returns the nominal max Re with those applications NaN."""
-    n_law = len(law.states)
+    n_law = len(law.state_names)
     check = np.flatnonzero(np.isfinite(nominal))
     state_matrix = getattr(getattr(step, "evaluator", None), "state_matrix", None)
     if not n_law or not check.size or state_matrix is None:

@@ -60,9 +60,12 @@ class AppRecord:
 
 
 def law_of(model):
-    """The model's friction law (:class:`~modelgen.symbolic.derive.FrictionLaw`, with its
-    facts), for symbolic and matrix models alike."""
-    return model.law
+    """The model's friction law, for symbolic and matrix models alike: its sympy-free
+    :class:`~modelgen.lawsim.facts.LawFacts` where the model keeps them (every attribute
+    they do not hold is the :class:`~modelgen.symbolic.derive.FrictionLaw`'s, loaded on
+    first use), else the ``FrictionLaw``."""
+    facts = getattr(type(model), "facts", None)
+    return model.facts if facts is not None else model.law
 
 
 def prepared_law(workspace, model):
@@ -125,7 +128,7 @@ def warm_worker() -> bool:
     import scipy.fft  # noqa: F401  (correlation times of the residuals)
 
     from ..lawsim import exponential  # noqa: F401  (the one integrator of friction laws)
-    from ..symbolic import derive  # noqa: F401  (the prepared laws' classes)
+    from ..lawsim import facts  # noqa: F401  (the prepared laws' facts)
     from ..identify import fit  # noqa: F401  (the fit driver the tasks call)
 
     return True
