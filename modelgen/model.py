@@ -10,9 +10,12 @@ place that chooses between them, by the ``kind`` the composed file's mechanics d
 A :class:`Model` is the checked spec of a composed model file plus, derived lazily, its
 :class:`~modelgen.symbolic.derive.SymbolicModel`. Derivations are cached on disk under
 ``paths.cache_dir()/symbolic`` keyed by the hash of the model files, the symbolic code
-(version and source hash) and the sympy version, so only the first load of a model pays for sympy.
+(its source hash) and the sympy version, so only the first load of a model pays for sympy.
 A cache entry that does not unpickle or holds anything but this model's derivation is
-derived again with a warning.
+derived again with a warning. Beside it the law's sympy-free facts
+(:class:`~modelgen.lawsim.facts.LawFacts`, :attr:`Model.facts`) are cached when the model
+is derived: what the data and identification stages read of a law, so that a warm run
+imports no sympy at all.
 """
 
 from __future__ import annotations
@@ -186,18 +189,17 @@ def load_model(name_or_path) -> Model:
 
 
 def cache_path(spec: ModelSpec) -> Path:
-    """Where the derivation of ``spec`` is cached."""
-    import sympy
+    """Where the derivation of ``spec`` is cached: keyed by the model files' hash, the
+    symbolic code's source hash (its ``SYMBOLIC_VERSION`` is in that source) and the sympy
+    version (read from its installed metadata, so finding the entry imports no sympy)."""
+    from importlib.metadata import version
 
     from . import staleness
-    from .symbolic import derive as symbolic
-    from .symbolic import expressions, similarity
-    from .symbolic import spec as spec_module
 
-    code = staleness.inputs_hash((Path(m.__file__).name, Path(m.__file__))
-                                 for m in (symbolic, expressions, spec_module, similarity))
-    key = (f"{spec.name}-{spec.hash[:16]}-v{symbolic.SYMBOLIC_VERSION}-{code[:12]}"
-           f"-sympy{sympy.__version__}.pickle")
+    package = Path(__file__).resolve().parent / "symbolic"
+    code = staleness.inputs_hash((name, package / name)
+                                 for name in ("derive.py", "expressions.py", "spec.py", "similarity.py"))
+    key = f"{spec.name}-{spec.hash[:16]}-{code[:12]}-sympy{version('sympy')}.pickle"
     return paths.cache_dir() / "symbolic" / key
 
 
@@ -240,7 +242,7 @@ def facts_path(spec: ModelSpec) -> Path:
 
     package = Path(__file__).resolve().parent
     files = ("symbolic/derive.py", "symbolic/expressions.py", "symbolic/spec.py", "symbolic/similarity.py",
-             "lawsim/facts.py", "lawsim/unit.py", "identify/library.py")
+             "lawsim/facts.py", "lawsim/unit.py", "identify/library.py", "identify/intervals.py")
     code = staleness.inputs_hash((rel, package / rel) for rel in files)
     key = f"{spec.name}-{spec.hash[:16]}-{code[:12]}-sympy{version('sympy')}-facts{FACTS_VERSION}.pickle"
     return paths.cache_dir() / "symbolic" / key

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import checks, decomposition, operating
+from .tasks import law_of
 from ..runtime.progress import Stages
 
 
@@ -192,6 +193,6 @@ def _own_level_limit(plain, rich, sim) -> np.ndarray | None:
     with np.errstate(divide="ignore", invalid="ignore"):
         s = np.where(np.isfinite(sim.q_applications) & (sim.q_applications > 0),
                      sim.q_model / sim.q_applications, np.nan)
-    params = scaling.to_model_units(operating.nominal_parameters(rich), s, rich.model.law)
+    params = scaling.to_model_units(operating.nominal_parameters(rich), s, law_of(rich.model))
     max_re, _, _ = decomposition.frozen_limit(plain, rich, params_model=params)
     return max_re

@@ -30,7 +30,10 @@ DEFAULT_DRAWS = propagation.DEFAULT_DRAWS
 
 
 def _law(ms):
-    return ms.model.law
+    """The model's law (its sympy-free facts where it keeps them, :func:`.tasks.law_of`)."""
+    from .tasks import law_of
+
+    return law_of(ms.model)
 
 
 def _unit_factors(ms, s: np.ndarray) -> np.ndarray:

@@ -28,15 +28,16 @@ import numpy as np
 
 from . import cdf
 from .operating import steady_coefficient
+from .tasks import law_of
 
 
 def constant_coefficient_parameter(model) -> str | None:
     """The parameter that is the law's coefficient when the law is a bare constant, else None."""
-    law = model.law
-    if law.states or law.inputs:
+    law = law_of(model)
+    if law.state_names or law.input_names:
         return None
-    name = str(law.coefficient)
-    return name if name in {str(p) for p in law.params} else None
+    name = getattr(law, "coefficient_text", None) or str(law.coefficient)
+    return name if name in set(law.parameter_names) else None
 
 
 def same_mechanics(a, b) -> bool:
@@ -87,7 +88,7 @@ def frozen_limit(plain, rich, params_model: dict | None = None
         ok = usable & np.isfinite(mu0)
         if ok.any():
             others = {k: np.full(int(ok.sum()), v) for k, v in pm.parameters.items()
-                      if k in {str(p) for p in pm.law.params} and k != coefficient}
+                      if k in set(law_of(pm).parameter_names) and k != coefficient}
             out[ok] = np.asarray(plain.evaluator.max_real({**others, coefficient: mu0[ok]}), dtype=np.float64)
     return out, mu0, ""
 

@@ -396,7 +396,7 @@ def physical_time_scale(ms, s: np.ndarray, mode_hz: float | None,
 
     if not mode_hz or not np.isfinite(mode_hz) or mode_hz <= 0:
         return {"available": False, "reason": "no frequency of the model's dominant mode"}
-    law = ms.model.law
+    law = _law(ms.model)
     raw = nominal_parameters(ms)
     usable = np.isfinite(ms.nominal)
 
