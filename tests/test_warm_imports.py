@@ -117,3 +117,73 @@ def test_a_profiled_command_line_writes_its_profile(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert out.is_file() and out.stat().st_size > 0
+
+
+#: the worker's task of :func:`test_a_warm_data_and_identification_imports_no_sympy_anywhere`
+_WORKER_MODULE = '''
+import sys
+
+
+def fit_and_report(task):
+    from modelgen.uq.tasks import fit_chunk
+
+    records = fit_chunk(task)
+    return [(r.model, r.application, r.status, r.params) for r in records], "sympy" in sys.modules
+'''
+
+_WARM_UP = '''
+from modelgen.data import open_procedure
+from modelgen.data.synth import synthesize
+from modelgen.model import load_model
+from modelgen.uq.fuzzy import DEFAULT_ALPHAS
+from modelgen.uq.tasks import _prepare, fit_chunk
+
+synthesize({path!r}, n_applications=4, seed=3)
+laws = {{name: _prepare(load_model(name)) for name in ("hoffmann_coulomb", "hoffmann_ostermeyer")}}
+fit_chunk((laws, list(open_procedure({path!r}).applications()), DEFAULT_ALPHAS, None))
+'''
+
+_PROBE = '''
+import json, multiprocessing, sys
+from concurrent.futures import ProcessPoolExecutor
+
+from modelgen.data import open_procedure
+from modelgen.model import load_model
+from modelgen.uq import operating
+from modelgen.uq.fuzzy import DEFAULT_ALPHAS
+from modelgen.uq.tasks import _prepare, fit_chunk
+
+procedure = open_procedure({path!r})
+apps = list(procedure.applications())
+models = {{name: load_model(name) for name in ("hoffmann_coulomb", "hoffmann_ostermeyer")}}
+ostermeyer = models["hoffmann_ostermeyer"]
+sim = operating.similarity(apps, ostermeyer, ostermeyer.evaluator("numpy"), "median")
+laws = {{name: _prepare(m) for name, m in models.items()}}
+task = (laws, apps, DEFAULT_ALPHAS, None)
+here = [(r.model, r.application, r.status, r.params) for r in fit_chunk(task)]
+with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+    there, worker_sympy = pool.submit(__import__("warm_probe").fit_and_report, task).result()
+print(json.dumps({{"main": "sympy" in sys.modules, "worker": worker_sympy, "same": here == there,
+                  "statuses": sorted({{r[2] for r in here}}), "n": len(here), "s": float(sim.s[0])}}))
+'''
+
+
+def test_a_warm_data_and_identification_imports_no_sympy_anywhere(tmp_path):
+    """The data and identification stages of a warm study (a small synthetic procedure, the
+    default models, their similarity map and fits, in the process and in a spawned worker)
+    import no sympy: the laws' facts (:class:`modelgen.lawsim.facts.LawFacts`) cached when
+    the models were derived serve them. The first process (a cold cache: it derives the
+    models and generates the laws' units) imports sympy; the second must not, and its
+    worker's fits are the process's own."""
+    (tmp_path / "warm_probe.py").write_text(_WORKER_MODULE)
+    path = str(tmp_path / "small.parquet")
+    env = dict(os.environ, MPLBACKEND="Agg", MODELGEN_CACHE_DIR=str(tmp_path / "cache"),
+               PYTHONPATH=os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]))
+    for code in (_WARM_UP, _PROBE):
+        done = subprocess.run([sys.executable, "-c", code.format(path=path)], capture_output=True, text=True,
+                              env=env, cwd=tmp_path, timeout=600)
+        assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    assert out["main"] is False and out["worker"] is False
+    assert out["same"] and out["n"] == 8 and "ok" in out["statuses"]
+    assert out["s"] > 0
