@@ -252,22 +252,11 @@ def law_facts(spec: ModelSpec):
     """The :class:`~modelgen.lawsim.facts.LawFacts` of ``spec``'s friction law: read from the
     cache (:func:`facts_path`; no sympy), else built from the derivation (:func:`_derive_cached`,
     which builds them when it derives) and written there. An entry that does not unpickle or
-    holds anything but this law's facts is built again."""
-    from .lawsim.facts import LawFacts
-
+    holds anything but this law's facts is built again, with a warning."""
     path = facts_path(spec)
     if str(path) in _MEMORY:
         return _MEMORY[str(path)]
-    facts = None
-    if path.is_file():
-        try:
-            with path.open("rb") as handle:
-                facts = pickle.load(handle)
-        except Exception:  # truncated, garbled, from an incompatible version: built again
-            facts = None
-        if not (isinstance(facts, LawFacts) and facts.name == spec.law.name
-                and facts.parameter_names == tuple(_law_parameter_names(spec))):
-            facts = None
+    facts = _read_facts(path, spec) if path.is_file() else None
     if facts is None:
         facts = _build_facts(spec, path)
     facts.spec, facts.loader = spec, friction_law_of
@@ -290,8 +279,23 @@ def store_facts(facts) -> None:
         write_bytes(facts_path(facts.spec), pickle.dumps(facts, protocol=pickle.HIGHEST_PROTOCOL), fsync=False)
 
 
-def _law_parameter_names(spec: ModelSpec) -> tuple:
-    return tuple(getattr(spec.law, "parameters", {}) or ())
+def _read_facts(path: Path, spec: ModelSpec):
+    """The facts cached at ``path``, or None (corrupt: warned about, built again)."""
+    from .lawsim.facts import LawFacts
+
+    try:
+        with path.open("rb") as handle:
+            facts = pickle.load(handle)
+        why = "" if isinstance(facts, LawFacts) else f"it holds a {type(facts).__name__}"
+        if not why and (facts.name != spec.law.name or facts.parameter_names != tuple(spec.law.parameters)):
+            why = "it holds the facts of another law"
+    except Exception as exc:  # truncated, garbled, from an incompatible version
+        why = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'unreadable'}"
+    if not why:
+        return facts
+    warnings.warn(f"modelgen: cache entry {path} is corrupt ({why}); building the law's facts again",
+                  RuntimeWarning, stacklevel=4)
+    return None
 
 
 def _build_facts(spec: ModelSpec, path: Path):

@@ -52,7 +52,8 @@ class LawFunctions:
 
 
 def law_functions(law) -> LawFunctions:
-    """The :class:`LawFunctions` of a law-file path, a ``LawSpec`` or a ``FrictionLaw``."""
+    """The :class:`LawFunctions` of a law-file path, a ``LawSpec``, a ``FrictionLaw`` or its
+    :class:`~.facts.LawFacts`."""
     import sympy as sp
 
     from ..symbolic.derive import FrictionLaw, friction_law
@@ -60,6 +61,8 @@ def law_functions(law) -> LawFunctions:
 
     from .unit import law_unit
 
+    if "unit_content" in getattr(law, "__dict__", {}):     # a law's facts (.facts.LawFacts): its symbolic law
+        law = law.symbolic
     if not isinstance(law, FrictionLaw):
         spec = law if isinstance(law, LawSpec) else read_law(Path(law))
         unit, law = law_unit(spec), friction_law(spec)[0]

@@ -206,6 +206,14 @@ def _operating_point(symbolic) -> dict | None:
     return out
 
 
+def _similarity(law) -> tuple:
+    """``(exponents, text, matched-quantity function)`` of the law's ``[similarity]`` (None, "", None without)."""
+    if law.similarity is None:
+        return None, "", None
+    quantity = _lambdified(list(law.inputs), law.similarity["quantity"])
+    return dict(law.similarity["exponents"]), str(law.similarity.get("text", "")), quantity
+
+
 def build(law, spec=None, symbolic=None) -> LawFacts:
     """The :class:`LawFacts` of a ``FrictionLaw`` (imports sympy); ``spec``: the composed
     model's spec (for :attr:`LawFacts.symbolic`); ``symbolic``: the model's
@@ -215,9 +223,8 @@ def build(law, spec=None, symbolic=None) -> LawFacts:
 
     from .unit import law_content
 
-    functions = {**_admissible_functions(law), **_coefficient_functions(law), "quantity": None}
-    if law.similarity is not None:
-        functions["quantity"] = _lambdified(list(law.inputs), law.similarity["quantity"])
+    exponents, text, quantity = _similarity(law)
+    functions = {**_admissible_functions(law), **_coefficient_functions(law), "quantity": quantity}
     needed = sorted(sp.sympify(law.coefficient).free_symbols, key=lambda x: x.name)
     functions["steady_coefficient"] = _lambdified(needed, law.coefficient)
     spec_adm = law.admissible or {}
@@ -229,8 +236,7 @@ def build(law, spec=None, symbolic=None) -> LawFacts:
         output_texts={k: str(expr) for k, (_, expr) in outputs.items()},
         bands=tuple(getattr(law, "bands", ()) or ()), defaults=dict(law.defaults), units=dict(law.units),
         signs=dict(law.signs or {}), source=law.source, fit=law.fit,
-        similarity_exponents=None if law.similarity is None else dict(law.similarity["exponents"]),
-        similarity_text="" if law.similarity is None else str(law.similarity.get("text", "")),
+        similarity_exponents=exponents, similarity_text=text,
         admissible_plain={"bounds": dict(spec_adm.get("bounds", {})), "relax": bool(spec_adm.get("relax")),
                           "n_conditions": len(spec_adm.get("conditions", []))},
         functions=functions, unit_content=law_content(law), coefficient_symbols=tuple(x.name for x in needed),
