@@ -137,7 +137,7 @@ def _fit(source, column_map, reading, model_obj, jobs, options, discover, discov
     from ..identify.base import require_columns, with_values
     from ..identify.fit import FitOptions, fit_procedure, parameter_rows, prepare
 
-    law = model_obj.symbolic.friction_law
+    law = getattr(model_obj, "facts", None) or model_obj.symbolic.friction_law   # the facts: no sympy
     prepared = with_values(prepare(law), values or {})
     require_columns(prepared)
     procedure = (source if not isinstance(source, str | type(None)) else
