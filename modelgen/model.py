@@ -10,9 +10,12 @@ place that chooses between them, by the ``kind`` the composed file's mechanics d
 A :class:`Model` is the checked spec of a composed model file plus, derived lazily, its
 :class:`~modelgen.symbolic.derive.SymbolicModel`. Derivations are cached on disk under
 ``paths.cache_dir()/symbolic`` keyed by the hash of the model files, the symbolic code
-(version and source hash) and the sympy version, so only the first load of a model pays for sympy.
+(its source hash) and the sympy version, so only the first load of a model pays for sympy.
 A cache entry that does not unpickle or holds anything but this model's derivation is
-derived again with a warning.
+derived again with a warning. Beside it the law's sympy-free facts
+(:class:`~modelgen.lawsim.facts.LawFacts`, :attr:`Model.facts`) are cached when the model
+is derived: what the data and identification stages read of a law, so that a warm run
+imports no sympy at all.
 """
 
 from __future__ import annotations
@@ -60,6 +63,7 @@ class Model:
         self.parameter_info: dict[str, Parameter] = dict(spec.parameters)
         self.parameters: dict[str, float] = {name: p.default for name, p in spec.parameters.items()}
         self._symbolic = None
+        self._facts = None
 
     def __repr__(self) -> str:
         return f"Model({self.name!r}, {self.path})"
@@ -80,6 +84,14 @@ class Model:
     def law(self):
         """The friction law (:class:`~modelgen.symbolic.derive.FrictionLaw`)."""
         return self.symbolic.friction_law
+
+    @property
+    def facts(self):
+        """The friction law's :class:`~modelgen.lawsim.facts.LawFacts` (sympy-free; cached on
+        disk beside the derivation, :func:`law_facts`)."""
+        if self._facts is None:
+            self._facts = law_facts(self.spec)
+        return self._facts
 
     def evaluator(self, backend: str = "auto"):
         """An evaluator of this model's steady state, MAD matrices and eigenvalues.
@@ -177,19 +189,18 @@ def load_model(name_or_path) -> Model:
 
 
 def cache_path(spec: ModelSpec) -> Path:
-    """Where the derivation of ``spec`` is cached."""
-    import sympy
+    """Where the derivation of ``spec`` is cached: keyed by the model files' hash, the
+    symbolic code's source hash (its ``SYMBOLIC_VERSION`` is in that source) and the sympy
+    version (read from its installed metadata, so finding the entry imports no sympy)."""
+    from importlib.metadata import version
 
     from . import staleness
-    from .symbolic import derive as symbolic
-    from .symbolic import expressions, similarity
-    from .symbolic import spec as spec_module
-    from .symbolic import steady_start
 
-    code = staleness.inputs_hash((Path(m.__file__).name, Path(m.__file__))
-                                 for m in (symbolic, expressions, spec_module, similarity, steady_start))
-    key = (f"{spec.name}-{spec.hash[:16]}-v{symbolic.SYMBOLIC_VERSION}-{code[:12]}"
-           f"-sympy{sympy.__version__}.pickle")
+    package = Path(__file__).resolve().parent / "symbolic"
+    code = staleness.inputs_hash((name, package / name)
+                                 for name in ("derive.py", "expressions.py", "spec.py", "similarity.py",
+                                               "steady_start.py"))
+    key = f"{spec.name}-{spec.hash[:16]}-{code[:12]}-sympy{version('sympy')}.pickle"
     return paths.cache_dir() / "symbolic" / key
 
 
@@ -220,6 +231,85 @@ def _read_cached(path: Path, spec: ModelSpec):
     return None
 
 
+def facts_path(spec: ModelSpec) -> Path:
+    """Where the :class:`~modelgen.lawsim.facts.LawFacts` of ``spec``'s law are cached: keyed,
+    like the derivation, by the model files' hash, the symbolic code's source hash and the
+    sympy version (read from its installed metadata: sympy is not imported), and by the code
+    that builds and reads the facts."""
+    from importlib.metadata import version
+
+    from . import staleness
+    from .lawsim.facts import FACTS_VERSION
+
+    package = Path(__file__).resolve().parent
+    files = ("symbolic/derive.py", "symbolic/expressions.py", "symbolic/spec.py", "symbolic/similarity.py",
+             "lawsim/facts.py", "lawsim/unit.py", "identify/library.py", "identify/intervals.py")
+    code = staleness.inputs_hash((rel, package / rel) for rel in files)
+    key = f"{spec.name}-{spec.hash[:16]}-{code[:12]}-sympy{version('sympy')}-facts{FACTS_VERSION}.pickle"
+    return paths.cache_dir() / "symbolic" / key
+
+
+def law_facts(spec: ModelSpec):
+    """The :class:`~modelgen.lawsim.facts.LawFacts` of ``spec``'s friction law: read from the
+    cache (:func:`facts_path`; no sympy), else built from the derivation (:func:`_derive_cached`,
+    which builds them when it derives) and written there. An entry that does not unpickle or
+    holds anything but this law's facts is built again, with a warning."""
+    path = facts_path(spec)
+    if str(path) in _MEMORY:
+        return _MEMORY[str(path)]
+    facts = _read_facts(path, spec) if path.is_file() else None
+    if facts is None:
+        facts = _build_facts(spec, path)
+    facts.spec, facts.loader = spec, friction_law_of
+    _MEMORY[str(path)] = facts
+    return facts
+
+
+def friction_law_of(spec: ModelSpec):
+    """The :class:`~modelgen.symbolic.derive.FrictionLaw` of ``spec`` (derived or read from the
+    cache; imports sympy): how a law's facts reach their symbolic form."""
+    return _derive_cached(spec).friction_law
+
+
+def store_facts(facts) -> None:
+    """Write ``facts`` (:func:`law_facts`'s, with what was added to them since: the
+    identification's library) to their cache entry again."""
+    if facts.spec is None:
+        return
+    with contextlib.suppress(OSError):       # an unwritable cache only costs time
+        write_bytes(facts_path(facts.spec), pickle.dumps(facts, protocol=pickle.HIGHEST_PROTOCOL), fsync=False)
+
+
+def _read_facts(path: Path, spec: ModelSpec):
+    """The facts cached at ``path``, or None (corrupt: warned about, built again)."""
+    from .lawsim.facts import LawFacts
+
+    try:
+        with path.open("rb") as handle:
+            facts = pickle.load(handle)
+        why = "" if isinstance(facts, LawFacts) else f"it holds a {type(facts).__name__}"
+        if not why and (facts.name != spec.law.name or facts.parameter_names != tuple(spec.law.parameters)):
+            why = "it holds the facts of another law"
+    except Exception as exc:  # truncated, garbled, from an incompatible version
+        why = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'unreadable'}"
+    if not why:
+        return facts
+    warnings.warn(f"modelgen: cache entry {path} is corrupt ({why}); building the law's facts again",
+                  RuntimeWarning, stacklevel=4)
+    return None
+
+
+def _build_facts(spec: ModelSpec, path: Path):
+    from .lawsim.facts import build
+
+    symbolic = _derive_cached(spec)
+    if str(path) in _MEMORY:                      # built by the derivation just made
+        return _MEMORY[str(path)]
+    facts = build(symbolic.friction_law, spec, symbolic=symbolic)
+    store_facts(facts)
+    return facts
+
+
 def _derive_cached(spec: ModelSpec):
     from .symbolic.derive import derive
 
@@ -233,6 +323,9 @@ def _derive_cached(spec: ModelSpec):
             write_bytes(path, pickle.dumps(symbolic, protocol=pickle.HIGHEST_PROTOCOL), fsync=False)
         except OSError:
             pass  # an unwritable cache only costs time
+        _MEMORY[str(path)] = symbolic
+        if not facts_path(spec).is_file():       # the law's facts are built with the derivation
+            law_facts(spec)
     _MEMORY[str(path)] = symbolic
     return symbolic
 
