@@ -106,6 +106,7 @@ def reduced(tmp_path_factory):
     return model.reduced({"Omega": [30.0, 90.0], "mu": [0.0, 0.5, 1.0]})
 
 
+@pytest.mark.slow          # 8-11 s: CI runs it with the slow suite
 def test_the_reduced_evaluator_with_and_without_continuation(reduced):
     rng = np.random.default_rng(2)
     sets = {"Omega": rng.uniform(30.0, 90.0, 600), "mu": rng.uniform(0.0, 1.0, 600)}
@@ -125,6 +126,7 @@ def test_the_reduced_evaluator_with_and_without_continuation(reduced):
 
 # ---------------------------------------------------------------- early stop of the CEA
 
+@pytest.mark.slow          # 8-11 s: CI runs it with the slow suite
 def test_a_band_with_far_more_eigenvalues_than_allowed_stops_early_with_the_count(tmp_path):
     import modelgen
     from modelgen.fe import cea

@@ -142,6 +142,7 @@ def test_eigenvalue_beyond_the_right_bound_is_reported_dense(tmp_path, capsys):
     assert ev.max_real({"mu": 0.5})[0] == pytest.approx(exact.real, rel=1e-10)
 
 
+@pytest.mark.slow          # 8-11 s: CI runs it with the slow suite
 def test_sparse_verdict_names_its_right_bound(tmp_path, capsys):
     """300 DOF (sparse path): the shifts cover Re < 100 only, so a verdict without an unstable
     eigenvalue says so; with the bound beyond the root the flutter is found."""
@@ -252,6 +253,7 @@ def test_sparse_archive_with_bad_indices_is_one_line(tmp_path, capsys, arrays, m
     assert len(err.splitlines()) == 1 and "key 'matrices.KR'" in err and message in err
 
 
+@pytest.mark.slow          # 8-11 s: CI runs it with the slow suite
 def test_units_and_dof_order_do_not_change_the_answer(tmp_path, capsys):
     """The 300-DOF pair (sparse path) written again in mm, g, ms (M' = 1e3 M, D' = D, K' = 1e-3 K:
     eigenvalues in 1/ms) with the DOFs in a random order, converted back to 1/s by the assembly
