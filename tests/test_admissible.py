@@ -8,13 +8,13 @@ Ostermeyer law.
 
 from __future__ import annotations
 
-import importlib.util
 import textwrap
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from benchmark_module import benchmark
 import modelgen
 from modelgen.errors import ModelFileError
 from modelgen.identify import admissible
@@ -23,10 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _nonlaw_module():
-    spec = importlib.util.spec_from_file_location("nonlaw_rig", ROOT / "benchmarks" / "nonlaw_rig.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark('nonlaw_rig')
 
 
 LAW = """

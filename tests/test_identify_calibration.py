@@ -291,14 +291,9 @@ def test_a_parameter_stepped_onto_its_bound_enters_the_others_standard_errors():
 def _bench():
     """benchmarks/bench_fit_calibration.py (the effective-law rules name the laws' parameters,
     so they live with the benchmark, not in the package)."""
-    import importlib.util
-    from pathlib import Path
+    from benchmark_module import benchmark
 
-    path = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_fit_calibration.py"
-    spec = importlib.util.spec_from_file_location("bench_fit_calibration", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark("bench_fit_calibration")
 
 
 @pytest.mark.parametrize("law_file, x0", [("ratestate.toml", {"theta": 0.3}), ("stribeck.toml", {}),

@@ -6,12 +6,12 @@ that a bias of the grid, which no repetition of the measurement averages away, s
 beyond the standard error.
 """
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from benchmark_module import benchmark
 from modelgen import load_model
 from modelgen.data import Application
 from modelgen.identify import grid
@@ -21,11 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("bench_slide_hold_slide",
-                                                  ROOT / "benchmarks" / "bench_slide_hold_slide.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark('bench_slide_hold_slide')
 
 
 def _record(noise=1e-5, hold=3.0, d_c=0.5, seed=0):

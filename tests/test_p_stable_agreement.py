@@ -12,6 +12,7 @@ import json
 
 import numpy as np
 
+from tiny_models import speed_law
 from modelgen.uq.agreement import compare
 
 
@@ -57,34 +58,7 @@ def test_nothing_to_compare_is_said_so():
     assert compare(no_ident)["reason"] == "no identification interval of P(stable)"
 
 
-LAW = """
-[law]
-name = "speedlaw"
-inputs = ["v_r"]
-coefficient = "mu"
-
-[parameters]
-alpha = { default = 2.0, unit = "1/s", description = "relaxation rate", sign = "positive" }
-mu0 = { default = 0.37, unit = "-", description = "level at rest" }
-c = { default = 0.02, unit = "s/m", description = "speed slope" }
-
-[states.mu]
-unit = "-"
-description = "coefficient of friction"
-rate = "-alpha*(mu - mu0 - c*v_r)"
-
-[measured]
-mu = "mu"
-v_r = "velocity"
-
-[similarity]
-quantity = "abs(v_r)"
-
-[similarity.exponents]
-alpha = { time = -1 }
-mu0 = {}
-c = { quantity = -1 }
-"""
+LAW = speed_law(0.37)
 
 
 def test_the_console_summary_and_report_carry_a_disagreement(tmp_path, monkeypatch, capsys):

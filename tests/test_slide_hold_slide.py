@@ -7,23 +7,19 @@ does not describe. The full table (20 seeds, two D_c) is the benchmark's.
 """
 
 import csv
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from benchmark_module import benchmark
 from modelgen.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("bench_slide_hold_slide",
-                                                  ROOT / "benchmarks" / "bench_slide_hold_slide.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark('bench_slide_hold_slide')
 
 
 def _fit(tmp_path, data, model="hoffmann_ratestate"):

@@ -11,36 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from tiny_models import speed_law
 import modelgen
 
-LAW = """
-[law]
-name = "speedlaw"
-inputs = ["v_r"]
-coefficient = "mu"
-
-[parameters]
-alpha = { default = 2.0, unit = "1/s", description = "relaxation rate", sign = "positive" }
-mu0 = { default = 0.2, unit = "-", description = "level at rest" }
-c = { default = 0.02, unit = "s/m", description = "speed slope" }
-
-[states.mu]
-unit = "-"
-description = "coefficient of friction"
-rate = "-alpha*(mu - mu0 - c*v_r)"
-
-[measured]
-mu = "mu"
-v_r = "velocity"
-
-[similarity]
-quantity = "abs(v_r)"
-
-[similarity.exponents]
-alpha = { time = -1 }
-mu0 = {}
-c = { quantity = -1 }
-"""
+LAW = speed_law(0.2)
 
 
 def _model(folder):

@@ -133,3 +133,36 @@ def write_procedure_csv(path: Path, n_apps: int = 12, n: int = 200, seed: int = 
         rows += [f"{ti:.3f},{app},{m:.5f},{60 + 2 * ti:.3f},1000,1.0" for ti, m in zip(t + 10.0 * app, mu)]
     path.write_text("\n".join(rows) + "\n")
     return path
+
+
+def speed_law(mu0: float) -> str:
+    """A user law file written from docs/model-files.md: the coefficient relaxes at rate
+    ``alpha`` to a level linear in speed, ``mu0 + c v_r``, with a similarity map."""
+    return f"""
+[law]
+name = "speedlaw"
+inputs = ["v_r"]
+coefficient = "mu"
+
+[parameters]
+alpha = {{ default = 2.0, unit = "1/s", description = "relaxation rate", sign = "positive" }}
+mu0 = {{ default = {mu0!r}, unit = "-", description = "level at rest" }}
+c = {{ default = 0.02, unit = "s/m", description = "speed slope" }}
+
+[states.mu]
+unit = "-"
+description = "coefficient of friction"
+rate = "-alpha*(mu - mu0 - c*v_r)"
+
+[measured]
+mu = "mu"
+v_r = "velocity"
+
+[similarity]
+quantity = "abs(v_r)"
+
+[similarity.exponents]
+alpha = {{ time = -1 }}
+mu0 = {{}}
+c = {{ quantity = -1 }}
+"""
