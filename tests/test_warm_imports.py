@@ -187,3 +187,21 @@ def test_a_warm_data_and_identification_imports_no_sympy_anywhere(tmp_path):
     assert out["main"] is False and out["worker"] is False
     assert out["same"] and out["n"] == 8 and "ok" in out["statuses"]
     assert out["s"] > 0
+
+
+@pytest.mark.slow
+def test_a_warm_default_study_imports_no_sympy_in_its_process(tmp_path):
+    """The whole default study, run twice on one cache: the second (warm) run's process never
+    imports sympy — through every stage, the stability step's checks of the fitted laws
+    included (the operating-point coefficient check read the symbolic law, 0.6 s)."""
+    env = dict(os.environ, MPLBACKEND="Agg", MODELGEN_CACHE_DIR=str(tmp_path / "cache"))
+    first = subprocess.run([sys.executable, "-m", "modelgen", "-q", "run", "--workers", "1", "--out",
+                            str(tmp_path / "cold")], capture_output=True, text=True, env=env, timeout=900)
+    assert first.returncode == 0, first.stderr[-2000:]
+    probe = ("import atexit, runpy, sys\n"      # the command line ends through exit_now: atexit runs
+             "atexit.register(lambda: print('SYMPY' if 'sympy' in sys.modules else 'CLEAN'))\n"
+             f"sys.argv = ['modelgen', '-q', 'run', '--workers', '1', '--out', {str(tmp_path / 'warm')!r}]\n"
+             "runpy.run_module('modelgen', run_name='__main__')\n")
+    warm = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=900)
+    assert warm.returncode == 0, warm.stderr[-2000:]
+    assert warm.stdout.strip().splitlines()[-1] == "CLEAN"

@@ -352,7 +352,7 @@ def _mark_unphysical_coefficients(model, records, nominal, values, model_flat, i
     from ..symbolic.spec import COEFFICIENT_KEY, COEFFICIENT_RANGE
     from .operating import coefficient_at_operating_point
 
-    law = model.law
+    law = law_of(model)              # its facts: the warm path imports no sympy
     evaluator = getattr(step, "evaluator", None)
     check = np.flatnonzero(np.isfinite(nominal))
     if not check.size or not hasattr(evaluator, "equilibrium"):
@@ -370,10 +370,7 @@ def _mark_unphysical_coefficients(model, records, nominal, values, model_flat, i
         records[i].status, records[i].borrowed = "inadmissible", ()
         records[i].reason = (f"the fitted law's steady coefficient of friction at the model's operating point is "
                              f"{value:.4g}, outside [{lo:g}, {hi:g}] (max Re {m:+.3g} 1/s): not evaluated as a brake")
-    out = nominal.copy()
-    out[check[bad]] = np.nan
-    values[check[bad]] = np.nan
-    return out
+    return _left_out(nominal, values, check[bad])
 
 
 def _mark_unstable_laws(law, records, nominal, values, raw, scale, peak, names, step) -> np.ndarray:
@@ -401,9 +398,14 @@ def _mark_unstable_laws(law, records, nominal, values, raw, scale, peak, names, 
         records[i].status = "inadmissible"
         records[i].reason = (f"the fitted law itself is unstable at the model's operating point (its own dynamics "
                              f"grow at {value:+.3g} 1/s; max Re {m:+.3g} 1/s): not brake squeal")
+    return _left_out(nominal, values, check[unstable])
+
+
+def _left_out(nominal: np.ndarray, values: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The nominal max Re with ``rows`` NaN (a copy); their grid values NaN in place."""
     out = nominal.copy()
-    out[check[unstable]] = np.nan
-    values[check[unstable]] = np.nan
+    out[rows] = np.nan
+    values[rows] = np.nan
     return out
 
 
