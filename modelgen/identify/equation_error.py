@@ -511,9 +511,8 @@ class EquationError(Estimator):
         self.diagnostics_.update(flags)
         if not flags:
             return blocked, reasons
-        names = self.law.library.parameters
-        hit = {names.index(n) for n in flags["unbounded"].split(", ")}
-        return sorted(set(blocked) | hit), [*reasons, flags["unbounded_reason"]]
+        hit = np.flatnonzero(np.isfinite(raw) & np.isinf(limits[:, 0]) & np.isinf(limits[:, 1]))
+        return sorted(set(blocked) | set(hit.tolist())), [*reasons, flags["unbounded_reason"]]
 
     def _relative_errors(self, raw, errors):
         """Each parameter's standard error relative to its value, recorded as ``rel_se_<p>``
