@@ -188,6 +188,12 @@ def load_model(name_or_path) -> Model:
     return implementation.load(path)
 
 
+#: the symbolic code a derivation depends on (package-relative): part of the derivation's and
+#: the law facts' cache keys
+SYMBOLIC_SOURCES = ("symbolic/derive.py", "symbolic/expressions.py", "symbolic/spec.py", "symbolic/similarity.py",
+                    "symbolic/steady_start.py")
+
+
 def cache_path(spec: ModelSpec) -> Path:
     """Where the derivation of ``spec`` is cached: keyed by the model files' hash, the
     symbolic code's source hash (its ``SYMBOLIC_VERSION`` is in that source) and the sympy
@@ -196,10 +202,8 @@ def cache_path(spec: ModelSpec) -> Path:
 
     from . import staleness
 
-    package = Path(__file__).resolve().parent / "symbolic"
-    code = staleness.inputs_hash((name, package / name)
-                                 for name in ("derive.py", "expressions.py", "spec.py", "similarity.py",
-                                               "steady_start.py"))
+    package = Path(__file__).resolve().parent
+    code = staleness.inputs_hash((rel, package / rel) for rel in SYMBOLIC_SOURCES)
     key = f"{spec.name}-{spec.hash[:16]}-{code[:12]}-sympy{version('sympy')}.pickle"
     return paths.cache_dir() / "symbolic" / key
 
@@ -242,8 +246,7 @@ def facts_path(spec: ModelSpec) -> Path:
     from .lawsim.facts import FACTS_VERSION
 
     package = Path(__file__).resolve().parent
-    files = ("symbolic/derive.py", "symbolic/expressions.py", "symbolic/spec.py", "symbolic/similarity.py",
-             "lawsim/facts.py", "lawsim/unit.py", "identify/library.py", "identify/intervals.py")
+    files = (*SYMBOLIC_SOURCES, "lawsim/facts.py", "lawsim/unit.py", "identify/library.py", "identify/intervals.py")
     code = staleness.inputs_hash((rel, package / rel) for rel in files)
     key = f"{spec.name}-{spec.hash[:16]}-{code[:12]}-sympy{version('sympy')}-facts{FACTS_VERSION}.pickle"
     return paths.cache_dir() / "symbolic" / key
