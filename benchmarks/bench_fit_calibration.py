@@ -26,13 +26,27 @@ rate-and-state law heals theta in the pauses, ``pause = "law"`` in its file):
 * ``law``: no model-error process, no sensor drift — truth and target agree;
 * ``noise``: the same with per-output noise levels far from the defaults (COF noise x3,
   temperature noise x5, speed noise x3);
+* ``quiet-inputs``: ``law`` without speed and normal-force noise (on request: whether the
+  inputs' noise, which no output-noise covariance contains, matters — it does not);
+* ``drift``: the generator's sensor drifts (the COF channel's random-walk offset, sd 0.001,
+  interpolated over the procedure; the temperature sensor's 0 → 1.5 °C over it), no
+  model-error process: within one application an offset, which is the same law with other
+  parameters (the truth as measured), and a slope, which is not;
 * ``default``: the generator's defaults — the model-error process on, COF and temperature
   drifts — where the target differs from the truth.
+
+The trend cells fit output error with a slope per output beside the law
+(``output-error-trend1``, :mod:`modelgen.identify.trend`); ``ostermeyer-oe-sensor`` and
+``ostermeyer-oe-cof-offset`` add each output's offset, or the COF channel's alone
+(``+offset``, ``+offset=mu``), to measure whether a sensor's offset can be told from the
+law's parameters (it cannot: docs/identification.md, *Drifting sensors*). ``--measured fit``
+replaces the effective-law rules by the law's output-error fit to the noise-free twin with
+every part at its constant level.
 
 Usage (from the repository root)::
 
     python benchmarks/bench_fit_calibration.py [--seeds 20] [--first-seed 1000] [--only ratestate,...]
-        [--generators law,noise,default] [--decompose] [--slow-basis 24]
+        [--generators law,noise,drift,default] [--decompose] [--slow-basis 24] [--measured rule|fit]
 """
 
 from __future__ import annotations
@@ -72,10 +86,19 @@ CELLS = {
     "ratestate-trend": ("hoffmann_ratestate", "output-error-trend1", "ratestate.toml", "velocity_steps", RATESTATE, 6),
     "ostermeyer-oe-trend": ("hoffmann_ostermeyer", "output-error-trend1", "ostermeyer.toml", "ak_master",
                             OSTERMEYER, 8),
+    # output error with each output's offset and slope fitted beside the law: a drifting sensor
+    "ostermeyer-oe-sensor": ("hoffmann_ostermeyer", "output-error-trend1+offset", "ostermeyer.toml", "ak_master",
+                             OSTERMEYER, 8),
+    "ostermeyer-oe-cof-offset": ("hoffmann_ostermeyer", "output-error-trend1+offset=mu", "ostermeyer.toml", "ak_master",
+                                 OSTERMEYER, 8),
 }
 #: the cells run without --only (the trend cells on request)
 DEFAULT_CELLS = ("stribeck", "ratestate", "ostermeyer-ee", "ostermeyer-oe", "shared")
-GENERATORS = {"law": (NO_DRIFT, False), "noise": (LOUD, False), "default": ({}, True)}
+QUIET_INPUTS = {**NO_DRIFT, "normal_force": 0.0, "velocity": 0.0}
+GENERATORS = {"law": (NO_DRIFT, False), "quiet-inputs": (QUIET_INPUTS, False), "noise": (LOUD, False),
+              "drift": ({}, False), "default": ({}, True)}
+#: the generators whose truth as measured differs from the truth (sensor drifts, model error)
+AS_MEASURED = ("drift", "default")
 
 
 # --------------------------------------------------------------------------- the truth as measured
@@ -151,7 +174,7 @@ def print_cell(c, seconds: float) -> None:
 def print_measured(cells) -> None:
     """The rows with model error or drift against the truth as measured (each application's
     effective law: :func:`as_measured`)."""
-    rows = [c for c in cells if c.generator == "default"]
+    rows = [c for c in cells if c.generator in AS_MEASURED]
     if not rows:
         return
     print("\nAgainst the truth as measured (the generator's parameters with each application's mean patch "
@@ -238,12 +261,16 @@ def main():
     ap.add_argument("--seeds", type=int, default=20, help="procedures per cell (>= 20 for the table)")
     ap.add_argument("--first-seed", type=int, default=1000)
     ap.add_argument("--only", default="", help="comma-separated cells: " + ", ".join([*CELLS, "shared"]))
-    ap.add_argument("--generators", default=",".join(GENERATORS))
+    ap.add_argument("--generators", default="law,noise,drift,default", help="comma-separated: " + ", ".join(GENERATORS))
     ap.add_argument("--decompose", action="store_true",
                     help="for the default generator: fit the twin's variants of WITHIN_VARIANTS too")
     ap.add_argument("--slow-basis", type=int, default=0,
                     help="for output error under the default generator: also the candidate standard errors "
                          "with the residual's slow structure on this many Legendre polynomials")
+    ap.add_argument("--measured", choices=("rule", "fit"), default="rule",
+                    help="the truth as measured: the effective-law rules (EFFECTIVE_LAWS), or the law's output-error "
+                         "fit to the noise-free twin with every part at its constant level (exact where a rule is "
+                         "first order)")
     args = ap.parse_args()
     only = [c for c in args.only.split(",") if c] or list(DEFAULT_CELLS)
     seeds = range(args.first_seed, args.first_seed + args.seeds)
@@ -258,10 +285,10 @@ def main():
         law = load_model(model).law
         for name in args.generators.split(","):
             t0 = time.perf_counter()
-            extra = name == "default"
+            extra = name in AS_MEASURED
             c = calibrate(law, strategy, generator(cell, name), seeds, decompose=extra and args.decompose,
                           slow_basis=args.slow_basis if extra and strategy == "output-error" else 0,
-                          effective=as_measured)
+                          effective=as_measured, measured_fit=args.measured == "fit")
             print_cell(c, time.perf_counter() - t0)
             cells.append(c)
     if "shared" in only:

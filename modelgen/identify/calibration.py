@@ -254,7 +254,8 @@ def _fit(app, law, strategy: str, signals=None):
 
 #: strategy prefix of output error with a level trend of degree N per output
 #: (``output-error-trendN``, or per output ``output-error-trendmu=6,T_p=1``:
-#: :class:`.trend.TrendOutputError`)
+#: :class:`.trend.TrendOutputError`); a suffix ``+offset`` adds every output's constant
+#: (a sensor offset), ``+offset=mu`` (``:``-separated outputs) only those outputs'
 TREND = "output-error-trend"
 
 
@@ -268,7 +269,9 @@ def _output_error(law, strategy: str, start, weights=None):
     if strategy.startswith(TREND):
         from .trend import TrendOutputError
 
-        return TrendOutputError(law, start=start, weights=weights, degree=_trend_degrees(strategy[len(TREND):]))
+        text, sep, offsets = strategy[len(TREND):].partition("+offset")
+        constant = () if not sep else (True if not offsets else offsets.lstrip("=").split(":"))
+        return TrendOutputError(law, start=start, weights=weights, degree=_trend_degrees(text), constant=constant)
     return OutputError(law, start=start, weights=weights)
 
 
@@ -308,7 +311,7 @@ def _se(est, names) -> np.ndarray:
 
 
 def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, twin: bool = True,
-              decompose: bool = False, slow_basis: int = 0, effective=None) -> Cell:
+              decompose: bool = False, slow_basis: int = 0, effective=None, measured_fit: bool = False) -> Cell:
     """Fit every application of the procedures of ``seeds`` and (``twin``) of their
     noise-free twins (without: the target and the truth as measured are NaN).
 
@@ -316,6 +319,10 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
     parameters with a constant factor ``1 + m`` and offset ``d`` on its coefficient and an
     offset ``c`` on the temperature folded in (name -> value), None for a law without a
     rule; ``means``: :func:`application_means`. Without it the truth as measured is NaN.
+
+    ``measured_fit``: the truth as measured is the law's output-error fit to the twin with
+    every part at its constant level (:func:`_measured_fit`), started from the rule's
+    values — exact where the rule folds to first order only.
 
     ``decompose``: also fit the twin's variants of :data:`WITHIN_VARIANTS` (how far each
     part of the within-application variation moves the fit from the truth as measured);
@@ -340,7 +347,7 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
                 flagged.extend(_reported_z(est, names, [float(np.asarray(noisy.params[n])[i]) for n in names]))
                 continue
             _append(rows, gaps, *_application_row(est, law, strategy, names, context, i, still, slow_basis,
-                                                  list(gaps), effective))
+                                                  list(gaps), effective, measured_fit))
         if progress:
             progress(seed)
     arrays = {k: np.array(v, dtype=np.float64).reshape(-1, 4 if k == "levels" else len(names))
@@ -362,7 +369,7 @@ def _append(rows: dict, gaps: dict, row: dict, gap: dict) -> None:
 
 
 def _application_row(est, law, strategy, names, context, i, still, slow_basis, variants,
-                     effective) -> tuple[dict, dict]:
+                     effective, measured_fit=False) -> tuple[dict, dict]:
     """One ok application's row of :func:`calibrate` (``_ROWS``) and its ``variants``' gaps;
     ``context``: (noisy procedure, twin procedure or None, application levels or None)."""
     noisy, twin_proc, levels = context
@@ -374,6 +381,8 @@ def _application_row(est, law, strategy, names, context, i, still, slow_basis, v
     truth = {n: float(np.asarray(v)[i]) for n, v in noisy.params.items()}
     se = _se(est, names)
     measured = _measured_row(effective, law.name, truth, levels, i, noisy, names)
+    if measured_fit and still is not None and levels is not None and np.all(np.isfinite(measured)):
+        measured = _measured_fit(law, names, measured, within_variant("constant", still, twin_proc, levels, i), est)
     limits = est.intervals()
     row = {"estimate": [est.params_[n] for n in names], "se": se, "truth": [truth[n] for n in names],
            "lo": [limits[n][0] for n in names], "hi": [limits[n][1] for n in names],
@@ -472,6 +481,19 @@ def application_means(proc, i: int) -> dict:
     mean true temperature ``T_mean``: where a rule folds an offset in to first order."""
     return {"mu_mean": float(np.mean(np.asarray(proc.truth["mu"][i]))),
             "T_mean": float(np.mean(np.asarray(proc.truth["temperature"][i])))}
+
+
+def _measured_fit(law, names, rule: list, constant, noisy) -> list:
+    """The truth as measured by fit: plain output error (the noisy fit's output weights) on
+    ``constant`` — the noise-free twin with the model error and the sensor offsets at their
+    constant levels (:func:`within_variant` ``"constant"``), a deterministic function of the
+    generator's parameters and the application's constant levels — started from the
+    ``rule``'s values of ``names``: the law that describes the application's friction as
+    its sensors show it best, where a rule (the Ostermeyer COF offset) folds only to first
+    order. NaN where that fit is not ok."""
+    start = {**{n: v for n, v in noisy.params_.items() if np.isfinite(v)}, **dict(zip(names, rule))}
+    ref = OutputError(law, start=start, weights=getattr(noisy, "w_", None)).fit(constant, Signals(constant))
+    return [ref.params_[n] if ref.status_ == "ok" else np.nan for n in names]
 
 
 def _measured_row(effective, law_name, truth, levels, i, proc, names) -> list:

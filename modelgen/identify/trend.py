@@ -29,14 +29,16 @@ from .least_squares import OutputError
 __all__ = ["TrendOutputError", "trend_basis"]
 
 
-def trend_basis(n: int, degree: int, times=None) -> np.ndarray:
+def trend_basis(n: int, degree: int, times=None, constant: bool = False) -> np.ndarray:
     """(n, degree): Legendre polynomials of degree 1 … ``degree`` on n equally spaced nodes
     of [-1, 1], or on the nodes' ``times`` mapped onto [-1, 1] (output error's grid split at
-    input jumps, whose nodes are not equally spaced)."""
+    input jumps, whose nodes are not equally spaced); ``constant``: (n, degree + 1), the
+    constant first."""
     t = np.linspace(-1.0, 1.0, n) if n > 1 else np.zeros(1)
     if times is not None and n > 1 and np.ptp(times) > 0:
         t = 2.0 * (np.asarray(times, dtype=np.float64) - times[0]) / np.ptp(times) - 1.0
-    return np.stack([legendre.legval(t, np.eye(degree + 1)[j]) for j in range(1, degree + 1)], axis=1)
+    first = 0 if constant else 1
+    return np.stack([legendre.legval(t, np.eye(degree + 1)[j]) for j in range(first, degree + 1)], axis=1)
 
 
 class TrendOutputError(OutputError):
@@ -46,9 +48,13 @@ class TrendOutputError(OutputError):
 
     strategy = "output-error-trend"
 
-    def __init__(self, law, options=None, start: dict | None = None, weights=None, degree=1):
+    def __init__(self, law, options=None, start: dict | None = None, weights=None, degree=1,
+                 constant=()):
         super().__init__(law, options, start, weights)
         outputs = list(law.outputs) if hasattr(law, "outputs") else []
+        #: the outputs whose trend includes their constant (a sensor offset: True for every
+        #: output with a trend): their mean level is then not the effective law's
+        self.constant = set(outputs) if constant is True else set(constant or ())
         degrees = dict(degree) if isinstance(degree, dict) else {name: int(degree) for name in outputs}
         unknown = sorted(set(degrees) - set(outputs)) if outputs else []
         if unknown or any(d < 0 for d in degrees.values()) or not any(degrees.values()):
@@ -60,12 +66,14 @@ class TrendOutputError(OutputError):
         return len(self.transform_.names) + self.n_free_states_
 
     def _degrees(self) -> list:
-        return [self.degree.get(name, 0) for name in self.law.outputs]
+        """Columns per output: its degree (+ 1 with the constant, where it has a trend)."""
+        return [d + (name in self.constant) if d else 0
+                for name, d in ((name, self.degree.get(name, 0)) for name in self.law.outputs)]
 
     def _extra0(self) -> np.ndarray:
-        top = max(self._degrees())
+        top = max(self.degree.get(name, 0) for name in self.law.outputs)
         grid = getattr(self, "grid_", None)
-        self.basis_ = trend_basis(self.nodes_.size, top, None if grid is None or grid.uniform else grid.time)
+        self.basis_ = trend_basis(self.nodes_.size, top, None if grid is None or grid.uniform else grid.time, True)
         return np.concatenate([super()._extra0(), np.zeros(sum(self._degrees()))])
 
     def _trend_columns(self, m: int) -> np.ndarray:
@@ -78,10 +86,16 @@ class TrendOutputError(OutputError):
         T = np.zeros((m, sum(self._degrees())))
         j = 0
         for o, d in enumerate(self._degrees()):
-            T[o::n_out, j:j + d] = self.basis_[:, :d] * self.W_[o][:, None]   # rows of output o
+            B = self._basis(o, d)
+            T[o::n_out, j:j + d] = B * self.W_[o][:, None]   # rows of output o
             j += d
         self._trend_cache = (m, self.W_, T)
         return T
+
+    def _basis(self, o: int, d: int) -> np.ndarray:
+        """Output ``o``'s ``d`` trend columns on the nodes (the constant first where it has one)."""
+        first = 0 if self.law.outputs and list(self.law.outputs)[o] in self.constant else 1
+        return self.basis_[:, first:first + d]
 
     def _residual(self, theta, shift=None):
         n = self._n_law()
@@ -99,6 +113,6 @@ class TrendOutputError(OutputError):
         super()._finish(signals)
         if self.solution_ is not None:
             c, j, self.trend_ = self.solution_.theta[self._n_law():], 0, {}
-            for name, d in zip(self.law.outputs, self._degrees()):
-                self.trend_[name] = self.basis_[:, :d] @ c[j:j + d]
+            for o, (name, d) in enumerate(zip(self.law.outputs, self._degrees())):
+                self.trend_[name] = self._basis(o, d) @ c[j:j + d]
                 j += d
