@@ -74,9 +74,11 @@ def test_ostermeyer_output_error_under_sensor_drift_covers_the_truth_as_measured
     """A small simulation-based calibration against a known truth: 3 procedures of 4
     applications with the generator's drifts. The trend fit's z against the truth as
     measured (the generator's parameters with the application's mean sensor offsets folded
-    in) has a pooled robust SD within the tolerance of the sample size and every parameter's
-    interval covers it; plain output error's standard errors, right about the noise alone,
-    fail the same check (pooled robust SD 1.5-2, delta covering about half)."""
+    in) has a pooled robust SD within the tolerance of the sample size (3 of its standard
+    errors: 1 +- 0.41; measured 1.01) and every parameter's interval covers it at least
+    0.95 less 3 binomial standard errors (0.76; measured 10 or 12 of 12); plain output
+    error's standard errors, right about the noise alone, fail the same check (pooled 1.98,
+    delta covering 5 of 12)."""
     cell = calibrate(load_model("hoffmann_ostermeyer").law, strategy, _drift(4), [1000, 1001, 1002],
                      effective=_bench().as_measured)
     assert cell.n == 12

@@ -43,8 +43,10 @@ def trend_basis(n: int, degree: int, times=None, constant: bool = False) -> np.n
 
 class TrendOutputError(OutputError):
     """Output error with a level trend of ``degree`` Legendre polynomials per output
-    (module docstring; ``degree``: one for every output, or output -> degree, 0 for none);
-    ``trend_`` after a fit: output -> (n_nodes,) the fitted trend."""
+    (module docstring; ``degree``: one for every output, or output -> degree, 0 for none;
+    ``constant``: True, or the outputs, whose trend includes its constant — a sensor offset,
+    which the data cannot tell from the law's parameters: measured, docs/identification.md
+    *Drifting sensors*); ``trend_`` after a fit: output -> (n_nodes,) the fitted trend."""
 
     strategy = "output-error-trend"
 
