@@ -88,3 +88,21 @@ def test_ostermeyer_output_error_under_sensor_drift_covers_the_truth_as_measured
     cover = cell.coverage("measured")
     ok = abs(pooled - 1.0) < robust_sd_tolerance(z.size) and np.all(cover >= 0.95 - coverage_tolerance(cell.n))
     assert ok == calibrated, (pooled, cover)
+
+
+def test_sensor_offsets_are_per_output_and_checked():
+    """``+offset`` (every output's constant) and ``+offset=mu`` (the COF channel's) add a
+    constant column to those outputs' trends only; an unknown output is refused."""
+    from modelgen.identify.base import prepare
+    from modelgen.identify.calibration import _output_error
+    from modelgen.identify.trend import TrendOutputError, trend_basis
+
+    law = prepare(load_model("hoffmann_ostermeyer").law)
+    assert _output_error(law, "output-error-trend1", None).constant == set()
+    assert _output_error(law, "output-error-trend1+offset", None).constant == set(law.outputs)
+    est = _output_error(law, "output-error-trend1+offset=mu", None)
+    assert est.constant == {"mu"} and est._degrees() == [2 if name == "mu" else 1 for name in law.outputs]
+    B = trend_basis(11, 2, constant=True)
+    assert B.shape == (11, 3) and np.allclose(B[:, 0], 1.0) and np.allclose(B[:, 1:], trend_basis(11, 2))
+    with pytest.raises(ValueError, match="trend degrees"):
+        TrendOutputError(law, degree=1, constant=["x"])

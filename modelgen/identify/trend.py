@@ -58,9 +58,10 @@ class TrendOutputError(OutputError):
         #: output with a trend): their mean level is then not the effective law's
         self.constant = set(outputs) if constant is True else set(constant or ())
         degrees = dict(degree) if isinstance(degree, dict) else {name: int(degree) for name in outputs}
-        unknown = sorted(set(degrees) - set(outputs)) if outputs else []
+        unknown = sorted((set(degrees) | self.constant) - set(outputs)) if outputs else []
         if unknown or any(d < 0 for d in degrees.values()) or not any(degrees.values()):
-            raise ValueError(f"trend degrees {degrees}: per output of {outputs}, >= 0, one at least >= 1")
+            raise ValueError(f"trend degrees {degrees} (offsets of {sorted(self.constant)}): per output of {outputs}, "
+                             ">= 0, one at least >= 1")
         #: output -> degree of its trend (0: none)
         self.degree = degrees
 
