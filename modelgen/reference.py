@@ -13,7 +13,10 @@ Implements the evaluator API shared with the generated evaluators::
 ``params`` maps names to scalars or 1-D arrays (:func:`modelgen.parameters.broadcast`).
 Sets whose steady state is invalid give NaN in every numeric output, never an exception.
 When the model has no closed-form equilibrium, it is found by a batched damped Newton
-iteration on the equilibrium residual, started from the model's guess.
+iteration on the equilibrium residual, started from the model's guess; a point where the
+residual is small is accepted only where it is a root (:func:`modelgen.lawsim.steady.is_root_batch`:
+the full Newton step vanishes and the Jacobian is conditioned), otherwise the set is invalid
+with the reason :data:`modelgen.lawsim.steady.NOT_A_ROOT`.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from .evaluator import Evaluator, law_signs, sort_descending
+from .lawsim.steady import NOT_A_ROOT, is_root_batch
 from .symbolic.numeric import vector_function
 
 NEWTON_MAX_ITERATIONS = 60
@@ -66,8 +70,10 @@ class ReferenceEvaluator(Evaluator):
         if self._closed is not None:
             X = self._closed(P, n)
         else:
-            X, converged = self._newton(P)
+            X, converged, root = self._newton(P)
             reason[~converged] = "steady state not found (Newton did not converge)"
+            reason[converged & ~root & (reason == "")] = NOT_A_ROOT
+            X[:, converged & ~root] = np.nan
         bad = ~np.all(np.isfinite(X), axis=0) & (reason == "")
         reason[bad] = "no real steady state"
         conditions = self._conditions(np.vstack([P, X]), n)
@@ -109,7 +115,12 @@ class ReferenceEvaluator(Evaluator):
             X[:, accept] = trial[:, accept]
             R[:, accept] = R_trial[:, accept]
         converged = norm(R) <= 1e-9 * scale
-        return X, converged
+        root = np.zeros(n, dtype=bool)
+        if converged.any():          # a small residual is not enough: a root, not an asymptote
+            J = self._jacobian(np.vstack([P, X]), n).reshape(k, k, n).transpose(2, 0, 1)
+            idx = np.flatnonzero(converged)
+            root[idx] = is_root_batch(X[:, idx], R[:, idx], J[idx])
+        return X, converged, root
 
     # ------------------------------------------------------------------ API
 

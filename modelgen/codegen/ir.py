@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
+from ..lawsim.steady import NOT_A_ROOT
+
 SLOT = re.compile(r"^(p|e|y|q|s|u)_(\d+)$")
 
 
@@ -55,7 +57,8 @@ class ModelIR:
     law_parameter_index: tuple[int, ...]      # position of each law parameter in parameter_names
     law_state_names: tuple[str, ...]
     law_input_names: tuple[str, ...]
-    reasons: tuple[str, ...]   # code k>0 means reasons[k-1]; the last one: no steady state found
+    reasons: tuple[str, ...]   # code k>0 means reasons[k-1]; the last one: no steady state found;
+    #                            with Newton the one before it: Newton stopped at a point that is not a root
     n_finite: int
     newton: bool                               # equilibrium by Newton (no closed form)
     functions: dict[str, Function] = field(default_factory=dict)
@@ -146,8 +149,8 @@ def build_ir(sym) -> ModelIR:
         law_state_names=tuple(str(s) for s in law.states),
         law_input_names=tuple(str(u) for u in law.inputs),
         reasons=tuple(reason for reason, _ in sym.validity) + (
-            "steady state not found (Newton did not converge)" if sym.equilibrium is None
-            else "no real steady state",),
+            (NOT_A_ROOT, "steady state not found (Newton did not converge)") if sym.equilibrium is None
+            else ("no real steady state",)),
         n_finite=int(sym.n_finite),
         newton=sym.equilibrium is None,
     )

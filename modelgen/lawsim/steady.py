@@ -162,3 +162,56 @@ def steady_state(rates, jacobian, guess, fixed: dict | None = None) -> tuple[np.
             return P.full(z), name
         reached.append(f"{name}: |rate| {_norm(P.f(z)):.3g}")
     raise NoSteadyState("; ".join(reached))
+
+
+#: a root: the full Newton step there is below this, relative to 1 + max|x| (as at load,
+#: :mod:`modelgen.symbolic.steady_start`)
+ROOT_STEP_TOLERANCE = 1e-6
+#: ... and the Jacobian, rows then columns scaled to a largest entry of 1, has an
+#: infinity-norm condition number below this
+ROOT_CONDITION_LIMIT = 1e12
+NOT_A_ROOT = ("steady state is not a root (Newton stopped where the residual is small but its step does "
+              "not vanish or the Jacobian is singular: an asymptote, not a steady state)")
+
+
+def equilibrated_condition(jac: np.ndarray) -> np.ndarray:
+    """Infinity-norm condition numbers (N,) of a stack of Jacobians ``jac`` (N, n, n) with
+    every row, then every column, scaled to a largest entry of 1 (independent of the units of
+    the equations and unknowns); inf where a row or column is zero or an entry is not finite.
+    The generated C evaluators compute the same number (``model.c.j2``)."""
+    jac = np.asarray(jac, dtype=np.float64)
+    n_sets, n = jac.shape[0], jac.shape[-1]
+    out = np.full(n_sets, np.inf)
+    if n == 0:
+        return np.ones(n_sets)
+    with np.errstate(all="ignore"):
+        rows = np.max(np.abs(jac), axis=2, keepdims=True)
+        scaled = jac / rows
+        cols = np.max(np.abs(scaled), axis=1, keepdims=True)
+        scaled = scaled / cols
+    ok = np.all(np.isfinite(scaled), axis=(1, 2)) & np.all(rows > 0, axis=(1, 2)) & np.all(cols > 0, axis=(1, 2))
+    for i in np.flatnonzero(ok):
+        try:
+            inverse = np.linalg.inv(scaled[i])
+        except np.linalg.LinAlgError:
+            continue
+        value = np.max(np.sum(np.abs(scaled[i]), axis=1)) * np.max(np.sum(np.abs(inverse), axis=1))
+        out[i] = value if np.isfinite(value) else np.inf
+    return out
+
+
+def is_root_batch(x: np.ndarray, residual: np.ndarray, jac: np.ndarray) -> np.ndarray:
+    """Whether each column of ``x`` (n, N), where Newton stopped, is a root and not an
+    asymptote: the Jacobian ``jac`` (N, n, n) there is conditioned (:func:`equilibrated_condition`
+    below :data:`ROOT_CONDITION_LIMIT`) and the full Newton step ``jac^-1 residual`` is below
+    :data:`ROOT_STEP_TOLERANCE` (1 + max |x|). A residual that is only small because the
+    state ran where the rates decay (``exp(mu)``, ``exp(-k mu**2)``) fails the step test."""
+    x = np.asarray(x, dtype=np.float64)
+    ok = np.all(np.isfinite(x), axis=0) & (equilibrated_condition(jac) < ROOT_CONDITION_LIMIT)
+    idx = np.flatnonzero(ok)
+    if idx.size:
+        with np.errstate(all="ignore"):
+            step = np.linalg.solve(jac[idx], residual[:, idx].T[..., None])[..., 0].T
+        size = 1.0 + np.max(np.abs(x[:, idx]), axis=0, initial=0.0)
+        ok[idx] = np.all(np.abs(step) <= ROOT_STEP_TOLERANCE * size, axis=0)
+    return ok

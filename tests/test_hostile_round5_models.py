@@ -1,0 +1,159 @@
+"""Hostile inputs, round 5: the model side.
+
+Model files, laws and FE matrices written from docs/model-files.md and docs/fe.md alone,
+each checked against an independent computation (numpy/scipy on matrices built by hand) or
+refused in one line naming the file and the field.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import modelgen
+from modelgen.cli import main
+
+BACKENDS = ("reference", "numpy", "c")
+NOT_A_ROOT = "steady state is not a root"
+
+
+def _composed(folder, law_text, law="userlaw", model="hoffmann_userlaw"):
+    (folder / f"{law}.toml").write_text(law_text)
+    path = folder / "m.toml"
+    path.write_text(f'[model]\nname = "{model}"\nmechanics = "hoffmann.toml"\nfriction = "{law}.toml"\n')
+    return path
+
+
+# ---------------------------------------------------------------- per-set Newton: roots only
+
+GAUSS_LAW = """
+[law]
+name = "userlaw"
+inputs = ["F_n"]
+coefficient = "mu"
+
+[parameters]
+alpha = { default = 2.0, unit = "1/s", description = "rate scale" }
+mu0 = { default = 0.3, unit = "-", description = "level" }
+kk = { default = 0.1, unit = "-", description = "width of the relaxation's range" }
+F_ref = { default = 5.0, unit = "N", description = "reference load" }
+
+[states.mu]
+unit = "-"
+description = "coefficient of friction"
+rate = "-alpha*(mu - mu0 - 0.02*log(F_n/F_ref))*exp(-kk*(mu - mu0)**2)"
+
+[measured]
+mu = "mu"
+"""
+
+
+def test_a_set_whose_newton_stops_on_a_flat_rate_is_invalid_not_a_verdict(tmp_path):
+    """The rate decays like exp(-kk (mu - mu0)^2) away from its root: at mu0 = 1.5, kk = 30
+    Newton (started at the defaults' steady state, mu = 0.308) sees a residual of 1e-19 at a
+    point 1.19 from the root. The reference evaluator used to accept that point as the steady
+    state (max Re 5e-17: a verdict at a point that is not an equilibrium); every evaluator now
+    says the set is invalid and why, and the root at the defaults is unchanged."""
+    model = modelgen.load_model(_composed(tmp_path, GAUSS_LAW))
+    p = {"mu0": np.array([0.3, 1.5]), "kk": np.array([0.1, 30.0])}
+    for backend in BACKENDS:
+        ev = model.evaluator(backend)
+        valid, reason = ev.validity(p)
+        assert valid.tolist() == [True, False], backend
+        assert reason[1] != "", backend
+        eq = ev.equilibrium(p)
+        F_n = -18.0 * eq["x2"][0]                    # F_n = -k2 x2, k2 = 18 N/m
+        assert eq["mu"][0] == pytest.approx(0.3 + 0.02 * np.log(F_n / 5.0), abs=1e-10)
+        assert np.isnan(ev.max_real(p)[1]), backend
+    assert NOT_A_ROOT in model.evaluator("reference").validity(p)[1][1]
+
+
+TWO_STATE_LAW = """
+[law]
+name = "userlaw"
+inputs = ["F_n"]
+coefficient = "mu + z"
+
+[parameters]
+alpha = { default = 2.0, unit = "1/s", description = "rate" }
+mu0 = { default = 0.3, unit = "-", description = "level" }
+c = { default = 1.0, unit = "1/s", description = "relaxation of the second part" }
+F_ref = { default = 5.0, unit = "N", description = "reference load" }
+
+[states.mu]
+unit = "-"
+description = "part one"
+rate = "-alpha*(mu + z - mu0 - 0.02*log(F_n/F_ref))"
+
+[states.z]
+unit = "-"
+description = "part two"
+rate = "-alpha*(mu + z - mu0 - 0.02*log(F_n/F_ref)) - c*(z - 0.05)"
+
+[measured]
+mu = "mu + z"
+"""
+
+
+def test_a_set_with_a_singular_steady_state_jacobian_is_invalid_in_every_evaluator(tmp_path):
+    """With c -> 0 the two rates are the same equation: the steady state is not determined
+    (z free). At c = 1e-13 Newton still converges (every evaluator used to accept it, max Re
+    -5e-14: 'stable'); the Jacobian's equilibrated condition number is ~1e13, so the set is
+    invalid with the reason. c = 1e-9 (condition ~1e9) stays a root with z = 0.05 exactly and
+    the slow mode's eigenvalue -c/2 (independent: the law's state Jacobian at fixed F_n has
+    the eigenvalues of [[-a, -a], [-a, -a - c]] -> -c/2 for small c, with a = alpha = 2)."""
+    model = modelgen.load_model(_composed(tmp_path, TWO_STATE_LAW))
+    p = {"c": np.array([1.0, 1e-9, 1e-13, 1e-15])}
+    for backend in BACKENDS:
+        ev = model.evaluator(backend)
+        valid, reason = ev.validity(p)
+        assert valid.tolist() == [True, True, False, False], backend
+        assert NOT_A_ROOT in reason[2], (backend, reason)
+        assert np.allclose(ev.equilibrium(p)["z"][:2], 0.05, atol=1e-9)
+        assert ev.max_real(p)[1] == pytest.approx(-0.5e-9, rel=1e-3)
+        assert np.isnan(ev.max_real(p)[2:]).all()
+
+
+EXP_LAW = """
+[law]
+name = "userlaw"
+inputs = ["F_n"]
+coefficient = "mu"
+
+[parameters]
+alpha = { default = 2.0, unit = "1/s", description = "rate scale" }
+mu0 = { default = 0.3, unit = "-", description = "level" }
+kk = { default = 10.0, unit = "-", description = "steepness" }
+c = { default = 1.0, unit = "-", description = "target of the exponential" }
+
+[states.mu]
+unit = "-"
+description = "coefficient of friction"
+rate = "-alpha*(exp(kk*(mu - mu0)) - c)"
+
+[measured]
+mu = "mu"
+"""
+
+
+def test_one_singular_set_does_not_make_the_numpy_batch_invalid(tmp_path):
+    """At c = -1 the rate has no root and its Jacobian underflows to an exactly singular
+    matrix: numpy.linalg.solve raised for the whole batch and the NumPy evaluator returned NaN
+    for every set, the defaults included (C and the reference gave mu = 0.3). Independent:
+    mu = mu0 + ln(c)/kk."""
+    model = modelgen.load_model(_composed(tmp_path, EXP_LAW))
+    c = np.array([1.0, 0.5, 1e-3, -1.0])
+    expected = 0.3 + np.log(c[:3]) / 10.0
+    for backend in BACKENDS:
+        ev = model.evaluator(backend)
+        mu = ev.equilibrium({"c": c})["mu"]
+        assert np.allclose(mu[:3], expected, atol=1e-10), backend
+        assert np.isnan(mu[3])
+        assert ev.validity({"c": c})[0].tolist() == [True, True, True, False]
+
+
+def test_docs_command_still_loads_such_laws(tmp_path, capsys):
+    """The per-set checks do not change what is refused at load: the laws above load."""
+    path = _composed(tmp_path, TWO_STATE_LAW)
+    assert main(["docs", str(path), "--out", str(tmp_path / "docs")]) == 0
+    capsys.readouterr()
