@@ -7,10 +7,13 @@ refused in one line naming the file and the field.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import modelgen
+import modelgen.errors
 from modelgen.cli import main
 
 BACKENDS = ("reference", "numpy", "c")
@@ -157,3 +160,68 @@ def test_docs_command_still_loads_such_laws(tmp_path, capsys):
     path = _composed(tmp_path, TWO_STATE_LAW)
     assert main(["docs", str(path), "--out", str(tmp_path / "docs")]) == 0
     capsys.readouterr()
+
+
+# ---------------------------------------------------------------- FE models: mu at the defaults
+
+FE_DATA = Path(__file__).parent / "data" / "fe_hoffmann"
+
+
+def _fe_model(folder, law: str, defaults: str) -> Path:
+    import shutil
+
+    for item in FE_DATA.iterdir():
+        if item.is_file():
+            shutil.copy(item, folder / item.name)
+    law_file = Path(modelgen.__file__).parent / "models" / f"{law}.toml"
+    path = folder / "fe_user.toml"
+    path.write_text(f'[model]\nname = "fe_user"\nmechanics = "hoffmann_matrices.toml"\nfriction = "{law_file}"\n\n'
+                    f"[defaults]\n{defaults}\n")
+    return path
+
+
+def _ostermeyer_steady_mu(gamma, m=1.0, k1=17.5, k2=18.0, k=10.0, g=9.81, v=1.0, beta=10.0, eps=10.0, T0=20.0):
+    """Independent: mu = gamma (T0 + eps r)/(beta + r), r = F_n v, F_n the static normal force
+    of the Hoffmann model at coefficient mu (K x = (0, m g) with K12 += mu k2), by brentq."""
+    from scipy.optimize import brentq
+
+    def F_n(mu):
+        K = np.array([[k1 + k / 2, -k / 2 + mu * k2], [-k / 2, k2 + k / 2]])
+        x = np.linalg.solve(K, [0.0, -m * g])
+        return -k2 * x[1]
+
+    return brentq(lambda mu: gamma * (T0 + eps * F_n(mu) * v) / (beta + F_n(mu) * v) - mu, 0.0, 10.0)
+
+
+@pytest.mark.parametrize("law, defaults, shown", [
+    ("coulomb", "mu = 2.5", "2.5"),
+    ("ostermeyer", "gamma = 0.5", f"{_ostermeyer_steady_mu(0.5):.6g}"),
+])
+def test_a_matrix_model_with_a_coefficient_outside_0_2_at_its_defaults_is_refused_at_load(tmp_path, capsys, law,
+                                                                                          defaults, shown):
+    """The law-based models refuse a steady coefficient outside [0, 2] at the defaults; the same
+    law composed with matrix mechanics was loaded and studied (Coulomb mu = 2.5; Ostermeyer with
+    gamma = 0.5: mu0 = gamma T_p0/(beta + r0) = 2.43, computed here by brentq). Independent: the same composition with the
+    law-based Hoffmann mechanics is refused too, at the same value."""
+    path = _fe_model(tmp_path, law, defaults)
+    with pytest.raises(modelgen.errors.ModelFileError) as info:
+        modelgen.load_model(path)
+    text = str(info.value)
+    assert f"{law}.toml: key 'law.coefficient': the steady coefficient of friction is {shown}" in text
+    assert "outside [0, 2]" in text and "\n" not in text
+    capsys.readouterr()
+    assert main(["docs", str(path), "--out", str(tmp_path / "docs")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and f"{law}.toml" in err and "Traceback" not in err
+    law_based = tmp_path / "law_based.toml"
+    law_file = Path(modelgen.__file__).parent / "models" / f"{law}.toml"
+    law_based.write_text(f'[model]\nname = "lb_user"\nmechanics = "hoffmann.toml"\nfriction = "{law_file}"\n\n'
+                         f"[defaults]\n{defaults}\n")
+    with pytest.raises(modelgen.errors.ModelFileError) as info:
+        modelgen.load_model(law_based).evaluator("reference")
+    assert f"coefficient of friction is {shown}" in str(info.value)
+
+
+def test_a_matrix_model_inside_0_2_still_loads(tmp_path):
+    model = modelgen.load_model(_fe_model(tmp_path, "coulomb", "mu = 1.9"))
+    assert model.parameters["mu"] == 1.9

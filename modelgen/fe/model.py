@@ -10,7 +10,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..errors import UserError
+import numpy as np
+
+from ..errors import ModelFileError, UserError
 from .spec import KIND, read_fe_model
 
 BACKENDS = ("auto", "sparse")
@@ -38,6 +40,7 @@ class FEModel:
         self.parameter_info = dict(spec.parameters)
         self.parameters = {name: p.default for name, p in spec.parameters.items()}
         self.system = MatrixSystem(spec)
+        _check_default_coefficient(spec, self.system)
         self.region = spec.mechanics.region
         #: ``loader(path)`` -> this model again, in a worker process (picklable by reference):
         #: reads the files; a workspace replaces it by its own (:class:`modelgen.workspace.Loader`), which
@@ -82,6 +85,34 @@ class FEModel:
         from .reduce import reduce
 
         return reduce(self, snapshots, region=region, **kwargs)
+
+
+def _check_default_coefficient(spec, system) -> None:
+    """Refuse at load a law whose coefficient of friction at the operating point at the
+    default parameters is not finite or lies outside the law's coefficient range (``[fit]
+    ranges coefficient``, else [0, 2]), as for a law-based model (docs/model-files.md). A
+    default set that violates a validity condition is left to the evaluator (an invalid set
+    with its reason)."""
+    from ..symbolic.spec import COEFFICIENT_KEY, COEFFICIENT_RANGE
+
+    P = np.array([[float(p.default)] for p in spec.parameters.values()], dtype=np.float64)
+    pm, q = P[system.mech_rows], P[system.law_rows]
+    with np.errstate(all="ignore"):
+        if system.coupled:
+            mu, converged = system._fixed_point(pm, q)
+            if not converged[0]:
+                return
+        else:
+            mu = system.law.coefficient(q, np.zeros((system.law.n_inputs, 1)))
+        if not all(holds[0] for _, holds in system.scalars.validity(pm, mu)):
+            return
+    value = float(mu[0])
+    lo, hi = spec.law.fit.ranges.get(COEFFICIENT_KEY, COEFFICIENT_RANGE)
+    if np.isfinite(value) and lo <= value <= hi:
+        return
+    raise ModelFileError(f"key 'law.coefficient': the steady coefficient of friction is {value:.6g} at the operating "
+                         f"point of matrix model {spec.name!r} at the default parameters, outside [{lo:g}, {hi:g}] "
+                         "where a coefficient of friction lies", source=str(spec.law.path))
 
 
 def load_fe_model(path) -> FEModel:
