@@ -201,8 +201,8 @@ def test_a_matrix_model_with_a_coefficient_outside_0_2_at_its_defaults_is_refuse
                                                                                           defaults, shown):
     """The law-based models refuse a steady coefficient outside [0, 2] at the defaults; the same
     law composed with matrix mechanics was loaded and studied (Coulomb mu = 2.5; Ostermeyer with
-    gamma = 0.5: mu0 = gamma T_p0/(beta + r0) = 2.43, computed here by brentq). Independent: the same composition with the
-    law-based Hoffmann mechanics is refused too, at the same value."""
+    gamma = 0.5: mu0 = gamma T_p0/(beta + r0) = 2.43, computed here by brentq). Independent: the
+    same composition with the law-based Hoffmann mechanics is refused too, at the same value."""
     path = _fe_model(tmp_path, law, defaults)
     with pytest.raises(modelgen.errors.ModelFileError) as info:
         modelgen.load_model(path)
