@@ -17,6 +17,11 @@ import numpy as np
 
 from .parameters import broadcast
 
+#: a set whose |max Re| is at most this many eps times ||A||_F is neutral (:meth:`Evaluator.neutral`)
+NEUTRAL_ULPS = 1000.0
+NEUTRAL = ("neutral: max Re {value:.3g} 1/s is within the eigenvalues' round-off ({tol:.3g} 1/s) of 0, "
+           "neither stable nor unstable")
+
 
 class Evaluator(abc.ABC):
     """Base of every evaluator.
@@ -57,6 +62,49 @@ class Evaluator(abc.ABC):
                                       f"({name} {'<' if lower else '>'} 0)")
         return why
 
+    def neutral(self, params, values: np.ndarray) -> np.ndarray:
+        """Reasons (object (N,), "" where none) for the sets whose max Re ``values`` lies within
+        the eigenvalues' round-off of 0, :data:`NEUTRAL_ULPS` eps ||A||_F: a neutral set (an
+        undamped structure below its flutter boundary has max Re = +-3e-16 by round-off) is
+        neither stable nor unstable, and its sign is not a verdict. Only the sets with
+        |max Re| <= 1e-8 have their state matrix evaluated."""
+        values = np.asarray(values, dtype=np.float64)
+        why = np.full(values.shape, "", dtype=object)
+        near = np.flatnonzero(np.abs(values) <= 1e-8)
+        if not near.size:
+            return why
+        P = self.parameter_array(params)
+        P = np.broadcast_to(P, (P.shape[0], values.size))[:, near]
+        A = np.asarray(self.state_matrix(dict(zip(self.parameter_names, P))), dtype=np.float64)
+        tol = NEUTRAL_ULPS * np.finfo(np.float64).eps * np.sqrt(np.sum(A * A, axis=(1, 2)))
+        hit = np.abs(values[near]) <= tol
+        why[near[hit]] = [NEUTRAL.format(value=v, tol=t) for v, t in zip(values[near][hit], tol[hit])]
+        return why
+
+    def _without_neutral(self, params, values: np.ndarray) -> np.ndarray:
+        """``values`` (max Re) with NaN at the :meth:`neutral` sets."""
+        values = np.asarray(values, dtype=np.float64)
+        why = self.neutral(params, values)
+        if (why != "").any():
+            values = values.copy()
+            values[why != ""] = np.nan
+        return values
+
+    def _with_neutral(self, params, valid: np.ndarray, reason: np.ndarray):
+        """``(valid, reason)`` with the valid sets that are :meth:`neutral` made invalid."""
+        idx = np.flatnonzero(valid)
+        if not idx.size:
+            return valid, reason
+        P = np.broadcast_to(self.parameter_array(params), (len(self.parameter_names), valid.size))[:, idx]
+        sub = dict(zip(self.parameter_names, P))
+        why = self.neutral(sub, self.max_real(sub, neutral=False))
+        hit = idx[why != ""]
+        if hit.size:
+            valid, reason = valid.copy(), reason.astype(object)
+            valid[hit], reason[hit] = False, why[why != ""]
+            reason = reason.astype(str)
+        return valid, reason
+
     @abc.abstractmethod
     def validity(self, params) -> tuple[np.ndarray, np.ndarray]:
         """``(valid bool (N,), reason str (N,))``, the reason "" where valid."""
@@ -73,9 +121,11 @@ class Evaluator(abc.ABC):
     def eigenvalues(self, params) -> np.ndarray:
         """Finite eigenvalues, complex (N, n_finite), sorted by descending real part."""
 
-    def max_real(self, params) -> np.ndarray:
-        """Largest real part of the finite eigenvalues, (N,); stable iff < 0."""
-        return np.ascontiguousarray(self.eigenvalues(params)[:, 0].real)
+    def max_real(self, params, neutral: bool = True) -> np.ndarray:
+        """Largest real part of the finite eigenvalues, (N,); stable iff < 0; NaN for an
+        invalid set and (``neutral``) for a :meth:`neutral` one."""
+        values = np.ascontiguousarray(self.eigenvalues(params)[:, 0].real)
+        return self._without_neutral(params, values) if neutral else values
 
     def is_stable(self, params) -> np.ndarray:
         """bool (N,): every finite eigenvalue has a negative real part (False where invalid)."""

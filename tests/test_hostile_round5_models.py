@@ -225,3 +225,56 @@ def test_a_matrix_model_with_a_coefficient_outside_0_2_at_its_defaults_is_refuse
 def test_a_matrix_model_inside_0_2_still_loads(tmp_path):
     model = modelgen.load_model(_fe_model(tmp_path, "coulomb", "mu = 1.9"))
     assert model.parameters["mu"] == 1.9
+
+
+# ---------------------------------------------------------------- Hoffmann 2002 against the closed form
+
+
+def _hoffmann_eigenvalues(mu, m=1.0, k1=17.5, k2=18.0, k=10.0, c1=0.7471, c2=0.5985):
+    """Independent: the minimal model's first-order matrix built by hand (Hoffmann et al.
+    2002: M = m I, C = diag(c1, c2), K = [[k1 + k/2, -k/2 + mu k2], [-k/2, k2 + k/2]])."""
+    K = np.array([[k1 + k / 2, -k / 2 + mu * k2], [-k / 2, k2 + k / 2]])
+    A = np.block([[np.zeros((2, 2)), np.eye(2)], [-K / m, -np.diag([c1, c2]) / m]])
+    return np.linalg.eigvals(A)
+
+
+def test_undamped_hoffmann_below_its_flutter_boundary_is_neutral_not_a_verdict():
+    """Undamped, the minimal model's eigenvalues are purely imaginary below the closed-form
+    flutter boundary mu* = ((k1 - k2)^2 + k^2)/(2 k k2) = 0.27847 (Hoffmann et al. 2002): max Re
+    is round-off, +-3e-16, and its sign decided 'stable' for 13 and 'unstable' for 171 of 200
+    such sets in the C evaluator. Now every evaluator calls such a set neutral (invalid, with
+    the reason), and just above mu* the set is unstable with the independent growth rate."""
+    k1, k2, k = 17.5, 18.0, 10.0
+    mu_star = ((k1 - k2) ** 2 + k ** 2) / (2 * k * k2)
+    mus = np.concatenate([np.linspace(0.0, 0.999 * mu_star, 40), [1.01 * mu_star, 0.4]])
+    p = {"c1": np.zeros(mus.size), "c2": np.zeros(mus.size), "mu": mus}
+    model = modelgen.load_model("hoffmann_coulomb")
+    expected = np.array([_hoffmann_eigenvalues(x, c1=0.0, c2=0.0).real.max() for x in mus[-2:]])
+    assert expected[0] > 0.03
+    for backend in BACKENDS:
+        ev = model.evaluator(backend)
+        values = ev.max_real(p)
+        assert np.isnan(values[:40]).all(), backend
+        assert np.allclose(values[40:], expected, rtol=1e-9), backend
+        valid, reason = ev.validity(p)
+        assert not valid[:40].any() and valid[40:].all()
+        assert all(r.startswith("neutral: max Re") for r in reason[:40])
+        assert not ev.is_stable(p)[40:].any()
+
+
+def test_damped_hoffmann_critical_coefficient_matches_an_independent_bisection():
+    """The default (damped) model's stability boundary: brentq on the hand-built matrices'
+    eigenvalues gives mu_c = 0.391628; the tool's max Re changes sign at the same mu to 1e-9
+    (its raw max Re, ``neutral=False``; at the root itself the set is neutral), and the damped
+    sets next to it keep their verdicts (not neutral: |max Re| >> round-off)."""
+    from scipy.optimize import brentq
+
+    mu_c = brentq(lambda x: _hoffmann_eigenvalues(x).real.max(), 0.05, 1.5, xtol=1e-14)
+    assert mu_c == pytest.approx(0.391628, abs=1e-6)
+    ev = modelgen.load_model("hoffmann_coulomb").evaluator("c")
+    tool = brentq(lambda x: float(ev.max_real({"mu": np.array([x])}, neutral=False)[0]), 0.05, 1.5, xtol=1e-14)
+    assert tool == pytest.approx(mu_c, abs=1e-9)
+    assert np.isnan(ev.max_real({"mu": np.array([tool])})[0])          # on the boundary: neutral
+    assert ev.validity({"mu": np.array([tool])})[1][0].startswith("neutral: max Re")
+    values = ev.max_real({"mu": np.array([mu_c - 1e-3, mu_c + 1e-3])})
+    assert values[0] < 0 < values[1]

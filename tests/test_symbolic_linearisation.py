@@ -100,7 +100,7 @@ def test_state_matrix_is_the_jacobian_of_the_nonlinear_rhs(ostermeyer):
 
 def crossing(ev, params, lo, hi, tol=1e-10, threshold=0.0):
     """mu where max Re(lambda) rises through threshold (bisection)."""
-    f = lambda mu: ev.max_real({**params, "mu": mu})[0] - threshold  # noqa: E731
+    f = lambda mu: ev.max_real({**params, "mu": mu}, neutral=False)[0] - threshold  # noqa: E731
     assert f(lo) <= 0 < f(hi)
     while hi - lo > tol:
         mid = 0.5 * (lo + hi)
@@ -127,8 +127,10 @@ def test_undamped_coulomb_crossing_is_the_flutter_boundary(coulomb):
     # (K11 - K22)^2 + 4 (K12 + mu k2) K21 changes sign:
     mu_c = -((K11 - K22) ** 2 + 4 * K12 * K21) / (4 * K21 * d["k2"])
     undamped = {"c1": 0.0, "c2": 0.0}
-    # below mu_c every eigenvalue is on the imaginary axis, above it one pair has Re > 0
-    assert abs(ev.max_real({**undamped, "mu": mu_c * 0.99})[0]) < 1e-9
+    # below mu_c every eigenvalue is on the imaginary axis (a neutral set: no verdict), above it
+    # one pair has Re > 0
+    assert abs(ev.max_real({**undamped, "mu": mu_c * 0.99}, neutral=False)[0]) < 1e-9
+    assert np.isnan(ev.max_real({**undamped, "mu": mu_c * 0.99})[0])
     assert ev.max_real({**undamped, "mu": mu_c * 1.01})[0] > 1e-3
     mu_num = crossing(ev, undamped, 0.5 * mu_c, 1.5 * mu_c, threshold=1e-6)
     assert mu_num == pytest.approx(mu_c, rel=1e-6)

@@ -224,7 +224,7 @@ class GeneratedEvaluator(Evaluator):
         code = self._codes(p)
         table = np.array(("",) + self.reasons, dtype=object)
         reason = np.where(bad, why, table[code])
-        return (code == 0) & ~bad, reason.astype(str)
+        return self._with_neutral(params, (code == 0) & ~bad, reason.astype(str))
 
     def matrices(self, params):
         """MAD matrices ``(M, D, K)`` of eq. (1), each (N, n, n)."""
@@ -249,9 +249,11 @@ class GeneratedEvaluator(Evaluator):
         """Finite eigenvalues, complex (N, n_finite), sorted by descending real part."""
         return self._masked(params, self._eigenvalues_of, np.nan)
 
-    def max_real(self, params) -> np.ndarray:
-        """Largest real part of the finite eigenvalues, (N,) (NaN for invalid sets)."""
-        return self._masked(params, self._max_real_of, np.nan)
+    def max_real(self, params, neutral: bool = True) -> np.ndarray:
+        """Largest real part of the finite eigenvalues, (N,) (NaN for invalid sets and, with
+        ``neutral``, for :meth:`~modelgen.evaluator.Evaluator.neutral` ones)."""
+        values = self._masked(params, self._max_real_of, np.nan)
+        return self._without_neutral(params, values) if neutral else values
 
     def is_stable(self, params) -> np.ndarray:
         """Sign-only stability (Routh-Hurwitz on the characteristic polynomial), bool (N,).
