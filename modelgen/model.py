@@ -279,8 +279,12 @@ def store_facts(facts) -> None:
     identification's library) to their cache entry again."""
     if facts.spec is None:
         return
+    try:
+        data = pickle.dumps(facts, protocol=pickle.HIGHEST_PROTOCOL)
+    except (pickle.PicklingError, AttributeError, TypeError):
+        return                               # a function kept as lambdify made it: not cached, built again
     with contextlib.suppress(OSError):       # an unwritable cache only costs time
-        write_bytes(facts_path(facts.spec), pickle.dumps(facts, protocol=pickle.HIGHEST_PROTOCOL), fsync=False)
+        write_bytes(facts_path(facts.spec), data, fsync=False)
 
 
 def _read_facts(path: Path, spec: ModelSpec):

@@ -278,3 +278,55 @@ def test_damped_hoffmann_critical_coefficient_matches_an_independent_bisection()
     assert ev.validity({"mu": np.array([tool])})[1][0].startswith("neutral: max Re")
     values = ev.max_real({"mu": np.array([mu_c - 1e-3, mu_c + 1e-3])})
     assert values[0] < 0 < values[1]
+
+
+# ---------------------------------------------------------------- laws written from the docs alone
+
+CLIPPED_LAW = """
+[law]
+name = "userlaw"
+inputs = ["v_r"]
+coefficient = "max(0.2, min(0.5, mu_a - slope*v_r))"
+
+[parameters]
+mu_a = { default = 0.45, unit = "-", description = "coefficient at rest" }
+slope = { default = 0.05, unit = "s/m", description = "fall with sliding speed" }
+"""
+
+
+def test_a_law_without_states_using_min_max_loads_on_a_cold_cache(tmp_path):
+    """docs/model-files.md allows ``min``/``max`` and a law without states. lambdify prints
+    them as ``reduce(maximum, ...)``; the law facts' functions kept that function as it was,
+    and caching the facts failed: ``modelgen docs`` on a fresh cache ended with a
+    PicklingError traceback, exit 1. It now writes the docs (and the facts are cached)."""
+    import os
+    import subprocess
+    import sys
+
+    path = _composed(tmp_path, CLIPPED_LAW)
+    env = {**os.environ, "MODELGEN_CACHE_DIR": str(tmp_path / "cache")}
+    run = subprocess.run([sys.executable, "-m", "modelgen", "docs", str(path), "--out", str(tmp_path / "docs")],
+                         capture_output=True, text=True, env=env, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert "Traceback" not in run.stderr
+
+
+def _clipped_law_max_real(v_belt, m=1.0, k1=17.5, k2=18.0, k=10.0, c1=0.7471, c2=0.5985, g=9.81):
+    """Independent: mu(v) = max(0.2, min(0.5, 0.45 - 0.05 v)); the tangential force +mu F_n
+    linearised adds F_n0 mu'(v) to the tangential damping (delta v_r = -delta x1')."""
+    mu0 = max(0.2, min(0.5, 0.45 - 0.05 * v_belt))
+    slope = -0.05 if 0.2 < 0.45 - 0.05 * v_belt < 0.5 else 0.0
+    K = np.array([[k1 + k / 2, -k / 2 + mu0 * k2], [-k / 2, k2 + k / 2]])
+    x = np.linalg.solve(K, [0.0, -m * g])
+    F_n0 = -k2 * x[1]
+    C = np.diag([c1 + F_n0 * slope, c2])
+    A = np.block([[np.zeros((2, 2)), np.eye(2)], [-K / m, -C / m]])
+    return np.linalg.eigvals(A).real.max()
+
+
+def test_a_clipped_speed_law_gives_the_independent_eigenvalues(tmp_path):
+    model = modelgen.load_model(_composed(tmp_path, CLIPPED_LAW))
+    v = np.array([0.5, 1.0, 3.0, 7.0])
+    expected = [_clipped_law_max_real(x) for x in v]
+    for backend in BACKENDS:
+        assert np.allclose(model.evaluator(backend).max_real({"v_belt": v}), expected, rtol=1e-9, atol=1e-12)

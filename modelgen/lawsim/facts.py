@@ -23,7 +23,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 #: the namespace of ``sympy.lambdify(..., modules="numpy")`` (that of the law units, :mod:`.unit`)
-_PRELUDE = "import numpy\nfrom numpy import *  # noqa: F403\nfrom numpy.linalg import *  # noqa: F403\nI = 1j\n"
+#: (``functools.reduce``: lambdify prints ``Max``/``Min`` of a law as ``reduce(maximum, [...])``)
+_PRELUDE = ("import numpy\nfrom numpy import *  # noqa: F403\nfrom numpy.linalg import *  # noqa: F403\nI = 1j\n"
+            "from functools import reduce\n")
 #: bump when what :func:`build` stores changes (part of the facts' cache key)
 FACTS_VERSION = 1
 
