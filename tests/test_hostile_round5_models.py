@@ -330,3 +330,94 @@ def test_a_clipped_speed_law_gives_the_independent_eigenvalues(tmp_path):
     expected = [_clipped_law_max_real(x) for x in v]
     for backend in BACKENDS:
         assert np.allclose(model.evaluator(backend).max_real({"v_belt": v}), expected, rtol=1e-9, atol=1e-12)
+
+
+# ---------------------------------------------------------------- the same brake in other units
+
+MODELS = Path(modelgen.__file__).parent / "models"
+G_MM_MS = dict(m=1000.0, k1=0.0175, k2=0.018, k=0.010, c1=0.7471, c2=0.5985, g=9.81e-3, v_belt=1.0)
+T_MM_S = dict(m=1e-3, k1=0.0175, k2=0.018, k=0.010, c1=0.7471e-3, c2=0.5985e-3, g=9810.0, v_belt=1000.0)
+#: Ostermeyer's parameters in those units: r = F_n v_r is the same number in g mm ms (N, m/s
+#: read as g mm/ms^2, mm/ms) and 1000x in t mm s (mm/s); the rates are per ms in g mm ms
+OSTERMEYER_UNITS = {"g_mm_ms": dict(alpha=0.1e-3, delta=0.5e-3),
+                    "t_mm_s": dict(alpha=0.1e-3, beta=10.0e3, gamma=73.6, epsilon=0.01)}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("law", ["coulomb", "ostermeyer"])
+def test_the_same_brake_in_g_mm_ms_and_t_mm_s_gives_the_same_eigenvalues(tmp_path, law):
+    """The Hoffmann brake written in g, mm, ms (eigenvalues in 1/ms: 1e-3 of those in 1/s) and
+    in t, mm, s (the FE convention: M in t, K in N/mm; eigenvalues in 1/s) through the
+    composed file's [defaults]: the same eigenvalues to 1e-13, so the same verdicts."""
+    si = modelgen.load_model(f"hoffmann_{law}").evaluator("c").eigenvalues({})[0]
+    for units, base, factor in (("g_mm_ms", G_MM_MS, 1e3), ("t_mm_s", T_MM_S, 1.0)):
+        values = {**base, **(OSTERMEYER_UNITS[units] if law == "ostermeyer" else {})}
+        path = tmp_path / f"{units}.toml"
+        path.write_text(f'[model]\nname = "u_{units}_{law}"\nmechanics = "{MODELS / "hoffmann.toml"}"\n'
+                        f'friction = "{MODELS / f"{law}.toml"}"\n\n[defaults]\n'
+                        + "\n".join(f"{k} = {v!r}" for k, v in values.items()) + "\n")
+        lam = modelgen.load_model(path).evaluator("c").eigenvalues({})[0] * factor
+        assert np.max(np.abs(lam - si)) <= 1e-13 * np.max(np.abs(si)), units
+        assert (lam.real.max() > 0) == (si.real.max() > 0)
+
+
+# ---------------------------------------------------------------- the shipped FE model M0, damaged
+
+def _m0_variant(tmp_path, change):
+    import scipy.io
+
+    from modelgen.fe import m0
+
+    source = m0.locate()
+    if source is None:
+        pytest.skip("the M0 matrices are not on this machine")
+    folder = tmp_path / "m0"
+    folder.mkdir()
+    for item in source.glob("*.mat"):
+        (folder / item.name).symlink_to(item)
+    K = scipy.io.loadmat(source / "BKLL00.mat")["BKLL"].tocsc()
+    replaced = change(K)
+    if replaced is not None:
+        (folder / "BKLL00.mat").unlink()
+        if not isinstance(replaced, str):
+            scipy.io.savemat(folder / "BKLL00.mat", {"BKLL": replaced})
+    return m0.write_model(folder, tmp_path / "model"), K
+
+
+def _nan_entry(K):
+    K = K.tolil()
+    K[3, 3] = np.nan
+    return K.tocsc()
+
+
+def _asymmetric(K):
+    K = K.tolil()
+    K[0, 5] += 1e-3 * abs(K).max()
+    return K.tocsc()
+
+
+@pytest.mark.parametrize("change, expected", [
+    (_asymmetric, "key 'symmetry': 'K1' is declared symmetric but max|A - A^T|/max|A| = 0.001 > tolerance 1e-12"),
+    (lambda K: "missing", "key 'matrices.K1': matrix file"),
+    (_nan_entry, "non-finite entries (first: NaN at row 4, column 4)"),
+    (lambda K: K[:-1, :-1], "matrix 'K1' is 4668 x 4668 but 'M1' is 4669 x 4669"),
+    (lambda K: (K + 1j * K).tocsc(), "has complex entries (the QEP matrices must be real)"),
+], ids=["asymmetric", "missing", "nan", "shape", "complex"])
+def test_m0_with_a_damaged_stiffness_matrix_is_refused_in_one_line(tmp_path, capsys, change, expected):
+    path, _ = _m0_variant(tmp_path, change)
+    assert main(["cea", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "m0_mechanics.toml" in err and expected in err, err
+
+
+def test_m0_with_a_dense_or_zero_imaginary_stiffness_reads_the_same_matrix(tmp_path):
+    """A dense K1 (savemat of the full array) and a complex K1 with zero imaginary part are
+    read into the same float64 matrix as the sparse original, bit for bit."""
+    import scipy.sparse as sps
+
+    for change in (lambda K: K.toarray(), lambda K: K.astype(complex).tocsc()):
+        folder = tmp_path / str(id(change))
+        folder.mkdir()
+        path, K = _m0_variant(folder, change)
+        read = modelgen.load_model(path).system.matrices["K1"]
+        assert (sps.csr_matrix(read) != sps.csr_matrix(K)).nnz == 0
