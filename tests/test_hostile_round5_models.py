@@ -421,3 +421,23 @@ def test_m0_with_a_dense_or_zero_imaginary_stiffness_reads_the_same_matrix(tmp_p
         path, K = _m0_variant(folder, change)
         read = modelgen.load_model(path).system.matrices["K1"]
         assert (sps.csr_matrix(read) != sps.csr_matrix(K)).nnz == 0
+
+
+@pytest.mark.slow
+def test_fe_study_calls_an_undamped_brake_below_its_flutter_boundary_neutral_not_stable(tmp_path):
+    """The Hoffmann brake as matrices (tests/data/fe_hoffmann) without damping: below the
+    closed-form flutter boundary mu* = 0.2785 every eigenvalue is on the imaginary axis, marginal
+    within its accuracy. The study's step entered such a set's max Re as -tolerance, so
+    P(stable) counted it stable; it is now NaN (not determined) with the reason, while a set
+    above mu* is unstable with the independent growth rate."""
+    from modelgen.fe.study import FEStability, FEStudyOptions
+
+    path = _fe_model(tmp_path, "coulomb", "c1 = 0.0\nc2 = 0.0")
+    step = FEStability(modelgen.load_model(path), FEStudyOptions(solver="full"))
+    mu = np.array([0.1, 0.25, 0.35])
+    values = step.max_real({"mu": mu}, np.arange(3))
+    assert np.isnan(values[:2]).all()
+    assert values[2] == pytest.approx(_hoffmann_eigenvalues(0.35, c1=0.0, c2=0.0).real.max(), rel=1e-9)
+    reasons = step.reasons({"mu": mu}, np.arange(3))
+    assert all(r.startswith("neutral: max Re") for r in reasons[:2]) and reasons[2] == ""
+    assert step.report["verdicts"]["marginal"] == 2
