@@ -441,3 +441,22 @@ def test_fe_study_calls_an_undamped_brake_below_its_flutter_boundary_neutral_not
     reasons = step.reasons({"mu": mu}, np.arange(3))
     assert all(r.startswith("neutral: max Re") for r in reasons[:2]) and reasons[2] == ""
     assert step.report["verdicts"]["marginal"] == 2
+
+
+@pytest.mark.parametrize("settings, kind", [([], "flutter"), (["--set", "k1=-40"], "divergence")])
+def test_fe_divergence_and_flutter_are_both_unstable_with_the_independent_eigenvalue(tmp_path, capsys, settings,
+                                                                                      kind):
+    """A negative tangential stiffness (k1 = -40 N/m) gives a real eigenvalue +5.538 1/s with
+    zero imaginary part (static divergence); the default set flutters (+0.01203 +- 4.773i).
+    Both are unstable; the growth rate is numpy's of the hand-built matrices."""
+    import json
+
+    path = FE_DATA / "hoffmann_matrix_coulomb.toml"
+    assert main(["cea", str(path), *settings, "--format", "json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    k1 = -40.0 if settings else 17.5
+    expected = _hoffmann_eigenvalues(0.4, k1=k1)
+    top = max(out["eigenvalues"], key=lambda e: e["re"])
+    assert top["re"] == pytest.approx(expected.real.max(), rel=1e-10)
+    assert top["verdict"] == kind and out["verdict"] == kind
+    assert (top["im"] == 0.0) == (kind == "divergence")
