@@ -460,3 +460,19 @@ def test_fe_divergence_and_flutter_are_both_unstable_with_the_independent_eigenv
     assert top["re"] == pytest.approx(expected.real.max(), rel=1e-10)
     assert top["verdict"] == kind and out["verdict"] == kind
     assert (top["im"] == 0.0) == (kind == "divergence")
+
+
+def test_the_admissibility_checks_steady_coefficient_is_a_root_not_an_asymptote(tmp_path):
+    """``identify.admissible.steady_coefficients`` (the fit-time [0, 2] check's steady state,
+    its own batched Newton) accepted a small rate as a steady state: for the Gaussian law at
+    mu0 = 1.5, kk = 30 it returned mu = 0.699, a point 0.8 from the root where the rate is
+    only small. It now gives NaN there (not a steady state), and the root where there is one
+    (independent: mu = mu0 + 0.02 ln(F_n/F_ref))."""
+    from modelgen.identify.admissible import steady_coefficients
+
+    model = modelgen.load_model(_composed(tmp_path, GAUSS_LAW))
+    F_n = np.array([5.0, 10.0, 20.0])
+    assert np.isnan(steady_coefficients(model.law, {"mu0": 1.5, "kk": 30.0}, {"F_n": F_n})).all()
+    for mu0 in (0.3, 1.5):
+        values = steady_coefficients(model.law, {"mu0": mu0, "kk": 0.1}, {"F_n": F_n})
+        assert np.allclose(values, mu0 + 0.02 * np.log(F_n / 5.0), rtol=0, atol=1e-9)

@@ -222,7 +222,9 @@ def _column(values, k: int) -> np.ndarray:
 def _batched_steady(law, rates, p: list, u: list, x0: np.ndarray, iterations: int = 30) -> np.ndarray:
     """The law's steady states (n_states, K) at K input points ``u`` (n_inputs lists of (K,)) by
     damped Newton from ``x0`` (n_states, K), every point at once with the law's symbolic
-    Jacobian; NaN at a point where it does not converge."""
+    Jacobian; NaN at a point where it does not converge or stops at a point that is not a root
+    (:func:`modelgen.lawsim.steady.is_root_batch`: the rates decay along an asymptote, or their
+    Jacobian is singular there)."""
     _, jacobian, _ = _functions(law)
     n, k = x0.shape
     if jacobian is None:
@@ -257,8 +259,28 @@ def _batched_steady(law, rates, p: list, u: list, x0: np.ndarray, iterations: in
             step[worse] *= 0.5
         x, f = trial, g
     converged = np.all(np.isfinite(x), axis=0) & np.all(small(x, f), axis=0)
+    converged &= _roots(jacobian, residual, p, u, x, k)
     x[:, ~converged] = np.nan
     return x
+
+
+def _roots(jacobian, residual, p: list, u: list, x: np.ndarray, k: int) -> np.ndarray:
+    """Whether each of the ``k`` points ``x`` (n_states, k) where the rates are small is a root
+    and not an asymptote (:func:`modelgen.lawsim.steady.is_root_batch`), judged one Newton step
+    further on (a slow law's small Jacobian makes the step at a tolerance-sized rate large; at a
+    root one more step shrinks it quadratically, along an asymptote it stays)."""
+    from ..lawsim.steady import ROOT_CONDITION_LIMIT, equilibrated_condition, is_root_batch
+
+    def jac(z):
+        return np.array([[_column(v, k) for v in row] for row in jacobian(*p, *u, *z)]).transpose(2, 0, 1)
+
+    J = jac(x)
+    ok = np.all(np.isfinite(x), axis=0) & (equilibrated_condition(J) < ROOT_CONDITION_LIMIT)
+    z = x.copy()
+    idx = np.flatnonzero(ok)
+    if idx.size:
+        z[:, idx] -= np.linalg.solve(J[idx], residual(x)[:, idx].T[..., None])[..., 0].T
+    return ok & is_root_batch(z, residual(z), jac(z))
 
 
 def steady_coefficients(law, params: dict, inputs: dict, states: dict | None = None) -> np.ndarray:
