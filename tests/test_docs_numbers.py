@@ -60,7 +60,7 @@ def test_damped_model_crosses_simply_while_the_undamped_one_coalesces():
     from scipy.optimize import brentq
 
     ev = modelgen.load_model("hoffmann_coulomb").evaluator("numpy")
-    critical = brentq(lambda mu: float(ev.max_real({"mu": mu})[0]), 0.3, 0.5, xtol=1e-12)
+    critical = brentq(lambda mu: float(ev.max_real({"mu": mu}, neutral=False)[0]), 0.3, 0.5, xtol=1e-12)
     assert critical == pytest.approx(0.3916, abs=5e-5)
     lam = ev.eigenvalues({"mu": critical})[0]
     assert lam.real[2] == pytest.approx(-0.673, abs=1e-3)            # the other pair, far from the axis
