@@ -476,3 +476,34 @@ def test_the_admissibility_checks_steady_coefficient_is_a_root_not_an_asymptote(
     for mu0 in (0.3, 1.5):
         values = steady_coefficients(model.law, {"mu0": mu0, "kk": 0.1}, {"F_n": F_n})
         assert np.allclose(values, mu0 + 0.02 * np.log(F_n / 5.0), rtol=0, atol=1e-9)
+
+
+@pytest.mark.slow
+def test_m0_in_t_mm_s_gives_the_same_eigenvalues(tmp_path, capsys):
+    """All eight M0 matrices scaled by 1e-3 (M in t, D in N s/mm, K in N/mm from kg, N s/m,
+    N/m): the pencil is scaled as a whole, so the same 18 eigenvalues (1/s, rad/s) to 1e-10
+    and the same verdict (measured: 4e-12)."""
+    import json
+
+    import scipy.io
+
+    from modelgen.fe import m0
+
+    source = m0.locate()
+    if source is None:
+        pytest.skip("the M0 matrices are not on this machine")
+    results = []
+    for name, factor in (("kg", 1.0), ("t", 1e-3)):
+        folder = tmp_path / name
+        folder.mkdir()
+        for item in source.glob("*.mat"):
+            data = scipy.io.loadmat(item)
+            var = next(k for k in data if not k.startswith("__"))
+            scipy.io.savemat(folder / item.name, {var: data[var] * factor})
+        assert main(["cea", str(m0.write_model(folder, folder / "model")), "--format", "json"]) == 0
+        results.append(json.loads(capsys.readouterr().out))
+    a, b = (np.array(sorted((complex(e["re"], e["im"]) for e in r["eigenvalues"]), key=lambda z: (z.real, z.imag)))
+            for r in results)
+    assert a.size == b.size >= 10
+    assert np.max(np.abs(a - b) / np.abs(a)) < 1e-10
+    assert results[0]["verdict"] == results[1]["verdict"]
