@@ -67,10 +67,11 @@ class Evaluator(abc.ABC):
         the eigenvalues' round-off of 0, :data:`NEUTRAL_ULPS` eps ||A||_F: a neutral set (an
         undamped structure below its flutter boundary has max Re = +-3e-16 by round-off) is
         neither stable nor unstable, and its sign is not a verdict. Only the sets with
-        |max Re| <= 1e-8 have their state matrix evaluated."""
+        |max Re| within 10^4 times that bound at the defaults (:meth:`_neutral_screen`) have
+        their state matrix evaluated."""
         values = np.asarray(values, dtype=np.float64)
         why = np.full(values.shape, "", dtype=object)
-        near = np.flatnonzero(np.abs(values) <= 1e-8)
+        near = np.flatnonzero(np.abs(values) <= self._neutral_screen())
         if not near.size:
             return why
         P = self.parameter_array(params)
@@ -80,6 +81,18 @@ class Evaluator(abc.ABC):
         hit = np.abs(values[near]) <= tol
         why[near[hit]] = [NEUTRAL.format(value=v, tol=t) for v, t in zip(values[near][hit], tol[hit])]
         return why
+
+    def _neutral_screen(self) -> float:
+        """|max Re| below which a set's state matrix is looked at by :meth:`neutral`: 10^4 times
+        the neutral bound at the default parameters (in the model's own units: a stiffness of
+        1e9 N/m has a larger bound than 17.5 N/m), at least 1e-8."""
+        screen = getattr(self, "_screen", None)
+        if screen is None:
+            with np.errstate(all="ignore"):
+                A = np.asarray(self.state_matrix({}), dtype=np.float64)
+            norm = float(np.sqrt(np.sum(A * A))) if A.size and np.all(np.isfinite(A)) else 0.0
+            screen = self._screen = max(1e-8, 1e4 * NEUTRAL_ULPS * np.finfo(np.float64).eps * norm)
+        return screen
 
     def _without_neutral(self, params, values: np.ndarray) -> np.ndarray:
         """``values`` (max Re) with NaN at the :meth:`neutral` sets."""

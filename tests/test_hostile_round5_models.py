@@ -507,3 +507,22 @@ def test_m0_in_t_mm_s_gives_the_same_eigenvalues(tmp_path, capsys):
     assert a.size == b.size >= 10
     assert np.max(np.abs(a - b) / np.abs(a)) < 1e-10
     assert results[0]["verdict"] == results[1]["verdict"]
+
+
+def test_a_stiff_undamped_brake_below_its_flutter_boundary_is_neutral_too(tmp_path):
+    """The same brake with stiffnesses 1e15 times larger (1.75e16 N/m): the eigenvalues (1.3e8
+    rad/s) and their round-off (max Re ~ 1e-8..1e-7 1/s) are larger too, above the former
+    fixed screen of 1e-8 1/s; the neutral bound and its screen scale with ||A||, so the sets
+    are still neutral, and mu* is unchanged (a ratio)."""
+    path = tmp_path / "stiff.toml"
+    path.write_text(f'[model]\nname = "stiff_coulomb"\nmechanics = "{MODELS / "hoffmann.toml"}"\n'
+                    f'friction = "{MODELS / "coulomb.toml"}"\n\n[defaults]\n'
+                    "k1 = 1.75e16\nk2 = 1.8e16\nk = 1.0e16\nc1 = 0.0\nc2 = 0.0\n")
+    ev = modelgen.load_model(path).evaluator("c")
+    mus = np.linspace(0.0, 0.27, 28)
+    raw = ev.max_real({"mu": mus}, neutral=False)
+    assert np.abs(raw).max() > 1e-8
+    assert np.isnan(ev.max_real({"mu": mus})).all()
+    above = ev.max_real({"mu": np.array([0.3])})[0]
+    assert above == pytest.approx(_hoffmann_eigenvalues(0.3, k1=1.75e16, k2=1.8e16, k=1e16, c1=0.0, c2=0.0)
+                                  .real.max(), rel=1e-8)
