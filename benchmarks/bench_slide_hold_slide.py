@@ -212,7 +212,8 @@ def _cost_records(d_c: float = 0.5):
 
 def cost(repeats: int) -> None:
     """CPU time of one output-error fit, this grid against the previous one (the regular grid
-    across the jumps, each window compared with the simulated value at its node), interleaved
+    across the jumps, each window compared with the simulated value at its node, no
+    refinement where an input changes fast: ``grid.FINE = 1``), interleaved
     in this process; "cold" rebuilds the law's casadi functions for every fit (a study meets a
     new record length per application), "warm" reuses them."""
     import os
@@ -223,22 +224,22 @@ def cost(repeats: int) -> None:
     from modelgen.identify.least_squares import OutputError
 
     law = load_model("hoffmann_ratestate").law
-    settings = {"previous": (0.0, False), "split at jumps": (grid.MAX_JUMPS, grid.WINDOW_MEANS)}
+    settings = {"previous": (0.0, False, 1), "split at jumps": (grid.MAX_JUMPS, grid.WINDOW_MEANS, grid.FINE)}
     print(f"output-error fit CPU time, median of {repeats} interleaved (load {os.getloadavg()[0]:.2f})")
     print("| record | grid | cold s | warm s | ratio cold / warm to previous |")
     print("|---|---|---|---|---|")
     for name, app in _cost_records().items():
         times = {k: ([], []) for k in settings}
         for _ in range(repeats):
-            for key, (jumps, means) in settings.items():
-                grid.MAX_JUMPS, grid.WINDOW_MEANS = jumps, means
+            for key, (jumps, means, fine) in settings.items():
+                grid.MAX_JUMPS, grid.WINDOW_MEANS, grid.FINE = jumps, means, fine
                 for kind, store in zip(("cold", "warm"), times[key]):
                     if kind == "cold":
                         casadi_law._COMPILED.clear()
                     t0 = time.process_time()
                     OutputError(law).fit(app)
                     store.append(time.process_time() - t0)
-        grid.MAX_JUMPS, grid.WINDOW_MEANS = settings["split at jumps"]
+        grid.MAX_JUMPS, grid.WINDOW_MEANS, grid.FINE = settings["split at jumps"]
         base = [np.median(v) for v in times["previous"]]
         for key, (cold, warm) in times.items():
             c, w = np.median(cold), np.median(warm)

@@ -57,7 +57,8 @@ def test_velocity_steps_inside_a_window_do_not_bias_output_error():
 
 
 def test_jumps_are_found_against_the_inputs_own_variation():
-    """Steps are jumps whatever the noise; noise, a smooth sweep and a 30-sample ramp are not."""
+    """Steps are jumps whatever the noise; noise, a smooth sweep and a 30-sample ramp are not
+    (the ramp's corners are refined instead: test_fast_ramps_are_refined_not_split)."""
     rng = np.random.default_rng(2)
     n = 3000
     k = np.arange(n)
@@ -68,7 +69,8 @@ def test_jumps_are_found_against_the_inputs_own_variation():
     sweep = 2.0 + np.sin(k / 300.0) + 0.003 * rng.standard_normal(n)
     ramp = 1.0 + np.clip((k - 1500) / 30.0, 0.0, 1.0)
     assert grid.jumps(np.vstack([sweep, ramp]), 100).size == 0
-    assert grid.comparison_grid(np.vstack([sweep, ramp]), 10).uniform
+    assert grid.comparison_grid(sweep[None, :], 10).uniform
+    assert grid.comparison_grid(np.vstack([sweep, ramp]), 10).n_jumps == 0
 
 
 def test_the_regular_grid_is_the_block_grid_and_window_means_are_exact_for_quadratics():
@@ -96,3 +98,42 @@ def test_the_regular_grid_is_the_block_grid_and_window_means_are_exact_for_quadr
     real = g.hi > g.lo
     assert np.allclose(quadrature[real], g.means(f)[0][real], rtol=0, atol=1e-12)
     assert np.max(np.abs(value[real] - g.means(f)[0][real])) > 1e-3        # the node's value is not
+
+
+def test_fast_ramps_are_refined_not_split():
+    """A 30-sample ramp on a 10-sample grid: windows of 2-3 samples about its corners (where
+    the 10-sample moving mean bends, widened by a stride on each side), the regular
+    10-sample windows elsewhere, no jump; a window's residual weight is the root of its
+    samples over the stride. A smooth sweep (2 +- 1 m/s over 4 s at 100 Hz, noisy) is not
+    refined: its grid is the regular one."""
+    k = np.arange(3000)
+    ramp = 2.0 + 2.0 * np.clip((k - 1500) / 30.0, 0.0, 1.0)
+    g = grid.comparison_grid(ramp[None, :], 10)
+    assert not g.uniform and g.n_jumps == 0
+    width = g.hi - g.lo
+    narrow = np.flatnonzero((width > 0) & (width < 5))
+    assert set(width[narrow]) <= {2, 3}
+    assert 1500 - 25 <= g.lo[narrow].min() <= 1500 - 10 and 1530 + 10 <= g.hi[narrow].max() <= 1530 + 25
+    assert g.n_fine == narrow.size
+    assert np.all(np.abs(width[(width >= 5)] - 10) <= 1)
+    assert np.allclose(g.weights, np.sqrt(width / 10.0))
+    assert np.array_equal(np.concatenate([np.arange(lo, hi) for lo, hi in zip(g.lo, g.hi)]), k)
+    rng = np.random.default_rng(3)
+    sweep = 2.0 + np.sin(2 * np.pi * k / 400.0) + 0.004 * rng.standard_normal(k.size)
+    assert grid.comparison_grid(sweep[None, :], 10).uniform
+
+
+def test_fast_velocity_ramps_do_not_bias_output_error():
+    """Rate-and-state at D_c 0.5 m on 0.3 s velocity ramps between 1 and 4 m/s
+    (benchmarks/bench_ramps.py: the ageing law integrated by scipy, theta carried over), the
+    coefficient's noise 2.5e-6, fitted on the default 0.1 s grid: every parameter within
+    0.3 % of the truth. On the grid of before (no refinement at the ramps' corners) a was
+    2.6 % low, b 1.2 % and D_c 2.8 % high."""
+    bench = benchmark("bench_ramps")
+    law = load_model("hoffmann_ratestate").law
+    apps, truth = bench.procedure(0, 0.5, 0.3, apps=2, noise_scale=1e-3)
+    est = OutputError(law).fit(apps[1])
+    assert est.status_ == "ok", est.reason_
+    assert est.grid_.n_fine > 0 and est.grid_.n_jumps == 0
+    for p in ("mu_0", "a", "b", "D_c"):
+        assert abs(est.params_[p] / truth[p] - 1.0) < 3e-3, (p, est.params_[p], truth[p])

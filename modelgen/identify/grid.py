@@ -21,6 +21,16 @@ as a step (a zero-length interval between them). No window straddles a jump, and
 record without jumps the grid is the regular one, unchanged. On a split grid the windows
 after a jump hold the law's fastest transient, and each window's mean is compared with the
 simulated outputs' mean over its samples (:func:`window_weights`, :data:`WINDOW_MEANS`).
+
+An input that changes fast without jumping (the corners of a velocity ramp a few windows
+long) is cut by the straight line between window means that drives the simulation: the law
+sees the wrong speed where it excites its transient (rate-and-state on 0.3 s ramps, D_c
+0.5 m: ``a`` 2-6 % off at a 0.1 s grid, benchmarks/bench_ramps.py). Where an input's moving
+mean bends by more than :data:`FAST_CURVATURE` of its range over the grid's spacing
+(:func:`fast`), widened by a stride on each side, the windows are ``stride // FINE``
+samples wide. A smooth input and noise stay on the regular grid. On any grid but the
+regular one each window's residual is weighted by the root of its samples over the stride
+(:attr:`Grid.weights`): every window then has the noise of a regular one.
 """
 
 from __future__ import annotations
@@ -29,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Grid", "regular", "comparison_grid", "jumps", "window_weights"]
+__all__ = ["Grid", "regular", "comparison_grid", "jumps", "fast", "window_weights"]
 
 #: a sample-to-sample change of an input larger than this many times the median absolute
 #: change among its :data:`JUMP_WINDOW` neighbours on each side is a jump: Gaussian noise
@@ -51,6 +61,15 @@ MAX_JUMPS = 0.25
 #: off at the 0.1 s grid and from 0.8 % to 1.6 % at 0.05 s -- the value at the node had
 #: partly cancelled another error of that grid there, which this does not remove
 WINDOW_MEANS = True
+#: an input's change over the grid is fast where the second difference of its ``stride``-sample
+#: moving mean at the grid's spacing exceeds this fraction of its range (1st to 99th
+#: percentile) and :data:`JUMP_FACTOR` times its median over the record: a velocity ramp's
+#: corners (a linear interpolation between the grid's nodes misses them), not a smooth cycle
+#: (2 +- 1 m/s over 4 s at 0.1 s: 1.2 % of the range, and the median is of its order)
+FAST_CURVATURE = 0.05
+#: windows of ``stride // FINE`` samples (at least 1) where an input changes fast, from a
+#: stride before to a stride after (1: no refinement, the grid of before)
+FINE = 5
 
 
 @dataclass
@@ -120,6 +139,23 @@ class Grid:
         return out
 
     @property
+    def weights(self) -> np.ndarray:
+        """Per node, the weight of its window's residual: 1 on the regular grid, else the root
+        of its samples over ``stride`` (a window mean of w samples has the noise of one sample
+        over sqrt(w): weighted so, every window's residual has the noise level of a regular
+        window's, which the noise meat of the covariance assumes, and a refined window counts
+        for its samples only)."""
+        if self.uniform:
+            return np.ones(self.size)
+        return np.sqrt((self.hi - self.lo) / float(self.stride))
+
+    @property
+    def n_fine(self) -> int:
+        """Windows narrower than half the stride (refined where an input changes fast)."""
+        width = self.hi - self.lo
+        return int(np.count_nonzero((width > 0) & (2 * width < self.stride))) if not self.uniform else 0
+
+    @property
     def n_jumps(self) -> int:
         """The jumps the grid is split at (two empty nodes each)."""
         return int(np.count_nonzero(self.hi[1:] == self.lo[1:]) // 2)
@@ -157,6 +193,47 @@ def jumps(raw: np.ndarray, limit: int) -> np.ndarray:
     return np.sort(found) + 1
 
 
+def fast(raw: np.ndarray, stride: int) -> np.ndarray:
+    """(n,) the samples where any input of ``raw`` (n_u, n; finite) changes fast over the grid
+    of ``stride`` (:data:`FAST_CURVATURE`): its moving mean's second difference at the grid's
+    spacing, placed at the middle of the three means, beyond the threshold."""
+    from scipy.ndimage import uniform_filter1d
+
+    n = raw.shape[-1]
+    out = np.zeros(n, dtype=bool)
+    if n < 3 * stride or stride < 2:
+        return out
+    for x in raw:
+        lo, hi = np.percentile(x, [1.0, 99.0])
+        m = uniform_filter1d(np.asarray(x, dtype=np.float64), stride, mode="nearest")
+        d2 = np.abs(m[2 * stride:] - 2.0 * m[stride:-stride] + m[:-2 * stride])
+        threshold = max(FAST_CURVATURE * (hi - lo), JUMP_FACTOR * float(np.median(d2)))
+        if threshold > 0:
+            out[stride:n - stride] |= d2 > threshold
+    return out
+
+
+def _runs_of(mask: np.ndarray, a: int, b: int, stride: int) -> list:
+    """Samples ``[a, b)`` cut into runs ``(lo, hi, fine)`` of ``mask`` (fine) and not; a run
+    not fine shorter than ``stride`` joins the fine ones about it."""
+    seg = mask[a:b]
+    if not seg.any():
+        return [(a, b, False)]
+    edges = np.flatnonzero(np.diff(seg.astype(np.int8))) + 1
+    bounds = np.concatenate([[0], edges, [b - a]])
+    runs = [[a + int(lo), a + int(hi), bool(seg[lo])] for lo, hi in zip(bounds[:-1], bounds[1:])]
+    for r in runs:
+        if not r[2] and r[1] - r[0] < stride:
+            r[2] = True
+    merged = [runs[0]]
+    for r in runs[1:]:
+        if r[2] == merged[-1][2]:
+            merged[-1][1] = r[1]
+        else:
+            merged.append(r)
+    return [tuple(r) for r in merged]
+
+
 def _segment(a: int, b: int, stride: int) -> tuple[np.ndarray, np.ndarray]:
     """Windows ``[lo, hi)`` tiling samples ``[a, b)``: as many as ``stride`` fits (at least
     one), of equal width to a sample."""
@@ -167,14 +244,21 @@ def _segment(a: int, b: int, stride: int) -> tuple[np.ndarray, np.ndarray]:
 
 def comparison_grid(raw: np.ndarray, stride: int) -> Grid:
     """The grid of a record whose law inputs are ``raw`` (n_u, n; finite): the regular grid
-    of ``stride`` when no input jumps (or ``stride`` <= 1: every sample a node, linear
-    between samples as measured), else the record split at its jumps (module doc)."""
+    of ``stride`` when no input jumps or changes fast (or ``stride`` <= 1: every sample a
+    node, linear between samples as measured), else the record split at its jumps (module
+    doc) and refined to windows of ``stride // FINE`` samples where an input changes fast
+    (:func:`fast`), from a stride before to a stride after."""
     n = raw.shape[-1]
     if stride <= 1:
         return regular(n, 1)
     at = jumps(raw, int(MAX_JUMPS * -(-n // stride)))
-    if not at.size:
+    quick = fast(raw, stride) if FINE > 1 else np.zeros(n, dtype=bool)
+    if not at.size and not quick.any():
         return regular(n, stride)
+    if quick.any():
+        spread = np.convolve(quick.astype(np.int8), np.ones(2 * stride + 1, dtype=np.int8))
+        quick = spread[stride:stride + n] > 0     # from a stride before to a stride after
+    fine = max(1, stride // FINE)
     lo, hi, time = [0], [0], [0.0]               # the record's start, where its initial state is
     bounds = np.concatenate([[0], at, [n]])
     for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
@@ -182,10 +266,11 @@ def comparison_grid(raw: np.ndarray, stride: int) -> Grid:
             lo += [a, a]
             hi += [a, a]
             time += [a - 0.5, a - 0.5]
-        wl, wh = _segment(int(a), int(b), stride)
-        lo += list(wl)
-        hi += list(wh)
-        time += list(0.5 * (wl + wh - 1))
+        for ra, rb, refined in _runs_of(quick, int(a), int(b), stride):
+            wl, wh = _segment(ra, rb, fine if refined else stride)
+            lo += list(wl)
+            hi += list(wh)
+            time += list(0.5 * (wl + wh - 1))
     return Grid(np.array(lo, dtype=np.int64), np.array(hi, dtype=np.int64), np.array(time, dtype=np.float64),
                 n, False, stride)
 

@@ -700,7 +700,7 @@ class OutputError(_LeastSquares):
         self.w_ = 1.0 / np.maximum(noise, 1e-12 * np.maximum(np.abs(self.y_).max(axis=1), 1.0))
         if self.weights is not None:
             self.w_ = self.weights.copy()
-        self.W_ = self.w_[:, None] * present
+        self.W_ = self.w_[:, None] * present * self.grid_.weights[None, :]
         self.dt_ = self.grid_.steps(signals.dt)
 
     def _compile_residual(self, smoothed: dict) -> None:
