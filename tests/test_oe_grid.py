@@ -137,3 +137,20 @@ def test_fast_velocity_ramps_do_not_bias_output_error():
     assert est.grid_.n_fine > 0 and est.grid_.n_jumps == 0
     for p in ("mu_0", "a", "b", "D_c"):
         assert abs(est.params_[p] / truth[p] - 1.0) < 3e-3, (p, est.params_[p], truth[p])
+
+
+def test_a_grid_coarse_for_the_laws_relaxation_is_refitted_finer():
+    """Rate-and-state at D_c 0.05 m on the ramps of benchmarks/bench_ramps.py: at 4 m/s the
+    ageing law relaxes in 12.5 ms, and a 0.1 s RK4 step (8 relaxation times) is unstable. The
+    fitted law's relaxation is checked along the record and the fit repeated on the grid
+    whose steps it resolves (here 0.02 s, the finest with window means of the inputs): D_c
+    within 0.5 % of the truth. On the 0.1 s grid (before) the fit was `ok` with D_c 2.6
+    times the truth (+156 %)."""
+    bench = benchmark("bench_ramps")
+    law = load_model("hoffmann_ratestate").law
+    apps, truth = bench.procedure(0, 0.05, 0.3, apps=3, noise_scale=1e-3)
+    est = OutputError(law).fit(apps[2])
+    assert est.status_ == "ok", est.reason_
+    assert est.diagnostics_["oe_step_law"] == pytest.approx(0.02)
+    for p in ("mu_0", "a", "b", "D_c"):
+        assert abs(est.params_[p] / truth[p] - 1.0) < 5e-3, (p, est.params_[p], truth[p])

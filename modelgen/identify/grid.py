@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Grid", "regular", "comparison_grid", "jumps", "fast", "window_weights"]
+__all__ = ["Grid", "regular", "comparison_grid", "jumps", "fast", "resolving_stride", "window_weights"]
 
 #: a sample-to-sample change of an input larger than this many times the median absolute
 #: change among its :data:`JUMP_WINDOW` neighbours on each side is a jump: Gaussian noise
@@ -67,6 +67,12 @@ WINDOW_MEANS = True
 #: corners (a linear interpolation between the grid's nodes misses them), not a smooth cycle
 #: (2 +- 1 m/s over 4 s at 0.1 s: 1.2 % of the range, and the median is of its order)
 FAST_CURVATURE = 0.05
+#: the longest grid interval, in the law's relaxation times (1 / the spectral radius of its
+#: states' Jacobian at the fitted law along the record), before the fit is repeated on a finer
+#: grid (:func:`resolving_stride`): one RK4 step of ``h |λ|`` = 1 misses ``exp(-1)`` by 2 % of
+#: the transient, at 2.8 it is unstable (rate-and-state at D_c 0.05 m and 3 m/s on the 0.1 s
+#: grid: 6); 0.1 s at D_c 0.5 m and 4 m/s is 0.8
+MAX_STEP_RELAXATIONS = 1.0
 #: windows of ``stride // FINE`` samples (at least 1) where an input changes fast, from a
 #: stride before to a stride after (1: no refinement, the grid of before)
 FINE = 5
@@ -273,6 +279,36 @@ def comparison_grid(raw: np.ndarray, stride: int) -> Grid:
             time += list(0.5 * (wl + wh - 1))
     return Grid(np.array(lo, dtype=np.int64), np.array(hi, dtype=np.int64), np.array(time, dtype=np.float64),
                 n, False, stride)
+
+
+def resolving_stride(law, p: np.ndarray, X: np.ndarray, U: np.ndarray, steps, stride: int) -> int:
+    """The stride (samples, at most ``stride``) whose grid intervals are at most
+    :data:`MAX_STEP_RELAXATIONS` of the law's relaxation time: ``law`` the casadi law
+    (:class:`.casadi_law.CasadiLaw`), its states ``X`` (n_x, n_nodes) simulated at the
+    parameters ``p`` along the grid inputs ``U``, ``steps`` the grid's intervals (s: one, or
+    (1, n_nodes - 1)). ``stride`` when the grid resolves the law (or it has no state)."""
+    n_x = X.shape[0]
+    if not n_x or stride <= 1 or X.shape[1] < 2:
+        return stride
+    jac = getattr(law, "_state_jacobian", None)
+    if jac is None:
+        import casadi as ca
+
+        x, u, q = ca.SX.sym("x", n_x), ca.SX.sym("u", law.n_u), ca.SX.sym("p", law.n_p)
+        jac = law._state_jacobian = ca.Function("state_jacobian", [x, u, q], [ca.jacobian(law.rate(x, u, q), x)])
+    n = X.shape[1]
+    with np.errstate(all="ignore"):
+        J = np.asarray(jac.map(n)(X, U, p), dtype=np.float64).reshape(n_x, n, n_x).transpose(1, 0, 2)
+        finite = np.all(np.isfinite(J), axis=(1, 2))
+        if not finite.any():
+            return stride
+        radius = np.zeros(n)
+        radius[finite] = np.max(np.abs(np.linalg.eigvals(J[finite])), axis=1)
+    h = np.broadcast_to(np.asarray(steps, dtype=np.float64).ravel(), (n - 1,))
+    worst = float(np.max(h * np.maximum(radius[:-1], radius[1:])))     # the step's larger rate
+    if not worst > MAX_STEP_RELAXATIONS:
+        return stride
+    return max(2, int(np.floor(stride * MAX_STEP_RELAXATIONS / worst)))
 
 
 def _runs(usable: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -33,6 +33,8 @@ there fails the fit, naming it (:func:`_undefined_note`).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from . import bands as _bands
@@ -609,8 +611,20 @@ class OutputError(_LeastSquares):
         self._set_window_means()
         if not self._solve(self.start_params_):
             return self
+        finer = self._resolving_stride(stride)
+        if finer < stride:                          # the grid is coarse for the fitted law's relaxation
+            self.options = dataclasses.replace(opts, oe_step=finer * signals.dt)
+            self.fit(application, signals)
+            self.diagnostics_.setdefault("oe_step_law", self.options.oe_step)
+            return self
         self._finish(signals)
         return self
+
+    def _resolving_stride(self, stride: int) -> int:
+        """:func:`.grid.resolving_stride` at the solution (the law's relaxation along the record)."""
+        p = self.transform_.full(self.solution_.theta[:len(self.transform_.names)])
+        X, _ = self.simulate(p)
+        return _grid.resolving_stride(self.casadi_, p, X, self.u_, self.dt_, stride)
 
     def _rest_inputs(self, signals, evaluate, raw, band, bad, inputs, stride) -> None:
         """The states' inputs at the samples that are undefined only within their noise band
