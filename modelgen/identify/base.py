@@ -407,7 +407,17 @@ def _dt(app) -> float:
 
 
 def downsample(n: int, points: int) -> np.ndarray:
-    return np.unique(np.linspace(0, n - 1, min(points, n)).round().astype(int))
+    """``min(points, n)`` sample indices spread evenly over ``0 .. n - 1``, ascending and
+    distinct. The rounded grid is non-decreasing, so its repeats are neighbours: they are
+    dropped without the sort of ``np.unique`` (the same indices; ``np.unique`` here was 1 %
+    of a warm study's main process, py-spy)."""
+    idx = np.linspace(0, n - 1, min(points, n)).round().astype(int)
+    if idx.size < 2:
+        return idx
+    keep = np.empty(idx.size, dtype=bool)
+    keep[0] = True
+    np.not_equal(idx[1:], idx[:-1], out=keep[1:])
+    return idx[keep]
 
 
 @dataclass

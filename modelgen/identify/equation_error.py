@@ -206,9 +206,7 @@ def coefficient_covariance(regressions: list, samples: np.ndarray, rcond: float,
         # with the meat known, the sandwich uses the Jacobian only through JᵀJ (column norms,
         # singular values and right singular vectors): the R factors of the rates' blocks
         # have the same JᵀJ at a fraction of the size (k × k instead of (rates · m) × k)
-        from scipy.linalg import block_diag
-
-        R = block_diag(*[np.linalg.qr(T, mode="r") for T, _ in regressions])
+        R = _block_diagonal([np.linalg.qr(T, mode="r") for T, _ in regressions])
         cov, _, _, _ = sandwich(R, np.zeros(R.shape[0]), None, rcond, meat=meat)
         return cov
     J = np.zeros((m * len(regressions), sum(sizes)))
@@ -219,6 +217,17 @@ def coefficient_covariance(regressions: list, samples: np.ndarray, rcond: float,
     r = np.concatenate([e for _, e in regressions])
     cov, _, _, _ = sandwich(J, r, np.tile(samples, len(regressions)), rcond, meat=meat)
     return cov
+
+
+def _block_diagonal(blocks: list) -> np.ndarray:
+    """``scipy.linalg.block_diag(*blocks)`` of 2-D float blocks (the same array), without
+    importing ``scipy.linalg`` on a warm study's path."""
+    out = np.zeros((sum(b.shape[0] for b in blocks), sum(b.shape[1] for b in blocks)))
+    r = c = 0
+    for b in blocks:
+        out[r:r + b.shape[0], c:c + b.shape[1]] = b
+        r, c = r + b.shape[0], c + b.shape[1]
+    return out
 
 
 def _parameter_covariance(lib, coefs: list, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -63,7 +63,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solveh_banded
 
 __all__ = ["differentiate", "smooth", "smooth_many", "smooth_quadratic", "TVRInfo", "response", "gradient_matrix",
            "solve_banded", "noise_band"]
@@ -101,6 +100,15 @@ def _pentadiagonal():
 def _noise_band_routine():
     """The compiled band of ``A⁻¹ W A⁻¹`` (:func:`noise_band`), or None without a C compiler."""
     return _band_library().get("mg_pentadiag_noise_band")
+
+
+def solveh_banded(ab: np.ndarray, b: np.ndarray, **options) -> np.ndarray:
+    """``scipy.linalg.solveh_banded``, imported when first needed: only without a C compiler
+    or for a matrix the compiled sweep finds not positive definite, so a warm study does not
+    import ``scipy.linalg`` (0.1-0.3 s per process, with the array-API layer it pulls)."""
+    from scipy.linalg import solveh_banded as lapack
+
+    return lapack(ab, b, **options)
 
 
 def solve_banded(ab: np.ndarray, b: np.ndarray) -> np.ndarray:
