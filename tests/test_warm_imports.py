@@ -128,7 +128,8 @@ def fit_and_report(task):
     from modelgen.uq.tasks import fit_chunk
 
     records = fit_chunk(task)
-    return [(r.model, r.application, r.status, r.params) for r in records], "sympy" in sys.modules
+    return [(r.model, r.application, r.status, r.params) for r in records], "sympy" in sys.modules, \
+        sorted(m for m in sys.modules if m == "scipy" or m.startswith("scipy."))
 '''
 
 _WARM_UP = '''
@@ -162,8 +163,9 @@ laws = {{name: _prepare(m) for name, m in models.items()}}
 task = (laws, apps, DEFAULT_ALPHAS, None)
 here = [(r.model, r.application, r.status, r.params) for r in fit_chunk(task)]
 with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
-    there, worker_sympy = pool.submit(__import__("warm_probe").fit_and_report, task).result()
-print(json.dumps({{"main": "sympy" in sys.modules, "worker": worker_sympy, "same": here == there,
+    there, worker_sympy, worker_scipy = pool.submit(__import__("warm_probe").fit_and_report, task).result()
+print(json.dumps({{"main": "sympy" in sys.modules, "worker": worker_sympy, "worker_scipy": worker_scipy,
+                  "same": here == there,
                   "statuses": sorted({{r[2] for r in here}}), "n": len(here), "s": float(sim.s[0])}}))
 '''
 
@@ -171,10 +173,10 @@ print(json.dumps({{"main": "sympy" in sys.modules, "worker": worker_sympy, "same
 def test_a_warm_data_and_identification_imports_no_sympy_anywhere(tmp_path):
     """The data and identification stages of a warm study (a small synthetic procedure, the
     default models, their similarity map and fits, in the process and in a spawned worker)
-    import no sympy: the laws' facts (:class:`modelgen.lawsim.facts.LawFacts`) cached when
-    the models were derived serve them. The first process (a cold cache: it derives the
-    models and generates the laws' units) imports sympy; the second must not, and its
-    worker's fits are the process's own."""
+    import no sympy, and the worker's fits import no scipy: the laws' facts
+    (:class:`modelgen.lawsim.facts.LawFacts`) cached when the models were derived serve
+    them. The first process (a cold cache: it derives the models and generates the laws'
+    units) imports sympy; the second must not, and its worker's fits are the process's own."""
     (tmp_path / "warm_probe.py").write_text(_WORKER_MODULE)
     path = str(tmp_path / "small.parquet")
     env = dict(os.environ, MPLBACKEND="Agg", MODELGEN_CACHE_DIR=str(tmp_path / "cache"),
@@ -185,6 +187,8 @@ def test_a_warm_data_and_identification_imports_no_sympy_anywhere(tmp_path):
         assert done.returncode == 0, done.stderr
     out = json.loads(done.stdout.strip().splitlines()[-1])
     assert out["main"] is False and out["worker"] is False
+    # nor scipy in the worker: its array-API layer alone costs a process 0.2-0.3 s to import
+    assert out["worker_scipy"] == []
     assert out["same"] and out["n"] == 8 and "ok" in out["statuses"]
     assert out["s"] > 0
 

@@ -128,6 +128,27 @@ def _damped_step(fun, step, theta, r, J, cost, lam, lo, hi):
     return None, lam, diverged == 12
 
 
+def fast_length(n: int) -> int:
+    """The smallest ``2^a 3^b 5^c >= n`` (n >= 1): ``scipy.fft.next_fast_len(n, real=True)``
+    (pocketfft's good size of a real transform; equal for every n up to 300 000 and beyond,
+    tested), without importing scipy, whose array-API layer costs a fit worker 0.2-0.3 s
+    to import."""
+    if n <= 6:
+        return max(int(n), 1)
+    best = 1 << (n - 1).bit_length()
+    p5 = 1
+    while p5 < best:
+        p35 = p5
+        while p35 < best:
+            x = p35
+            while x < n:
+                x *= 2
+            best = min(best, x)
+            p35 *= 3
+        p5 *= 5
+    return best
+
+
 def correlation_time(e: np.ndarray) -> float:
     """Integrated autocorrelation time of residuals ``e`` (samples, >= 1): a diagnostic (the
     covariance is :func:`modelgen.identify.covariance.sandwich`)."""
@@ -136,9 +157,7 @@ def correlation_time(e: np.ndarray) -> float:
     n = e.size
     if n < 3:
         return 1.0
-    from scipy.fft import next_fast_len
-
-    m = next_fast_len(2 * n, real=True)   # any length >= 2n - 1 gives the same (linear) autocorrelation
+    m = fast_length(2 * n)   # any length >= 2n - 1 gives the same (linear) autocorrelation
     spec = np.fft.rfft(e, m)
     acf = np.fft.irfft(spec * np.conj(spec), m)[:n]
     if acf[0] <= 0:

@@ -125,8 +125,6 @@ def warm_worker() -> bool:
     """A worker process's start-up before its first fit (:meth:`~modelgen.runtime.executor.Executor.warm`):
     the modules the study's fit tasks unpickle and call (the models' derivations and
     compiled evaluators are not touched: on a cold cache this process builds them)."""
-    import scipy.fft  # noqa: F401  (correlation times of the residuals)
-
     from ..lawsim import exponential  # noqa: F401  (the one integrator of friction laws)
     from ..lawsim import facts  # noqa: F401  (the prepared laws' facts)
     from ..identify import fit  # noqa: F401  (the fit driver the tasks call)
