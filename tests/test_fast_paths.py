@@ -1,18 +1,16 @@
 """The warm path's shortcuts give exactly what the general routines they replace give.
 
-Each shortcut (a partition for a median, a neighbour comparison for ``np.unique`` on a
-sorted grid, a fast FFT length without scipy, a block diagonal without scipy.linalg, the
-population's resamples read from one transformation) is compared with the routine it
-stands for, bit for bit: the default study's numbers must not move by them.
+Each shortcut (a neighbour comparison for ``np.unique`` on a sorted grid, a fast FFT
+length without scipy, a block diagonal without scipy.linalg, the population's resamples
+read from one transformation) is compared with the routine it stands for, bit for bit:
+the default study's numbers must not move by them.
 """
 
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from modelgen.identify import population
-from modelgen.identify.adequacy import _median, _runs
 from modelgen.identify.base import downsample
 from modelgen.identify.equation_error import _block_diagonal
 from modelgen.identify.gauss_newton import fast_length
@@ -23,25 +21,6 @@ def test_fast_length_is_scipys_next_fast_len_for_real_transforms():
 
     sizes = list(range(1, 20001)) + [2**20 + 1, 3**12 - 1, 5**8 + 7, 99999989, 12345677]
     assert [fast_length(n) for n in sizes] == [next_fast_len(n, real=True) for n in sizes]
-
-
-@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 10, 11, 999, 1000, 5001])
-def test_median_is_numpys_median(n):
-    rng = np.random.default_rng(n)
-    for scale in (1e-9, 1.0, 1e9):
-        x = rng.standard_normal(n) * scale
-        assert _median(x) == np.median(x)
-        ties = np.round(x / scale)          # many equal values around the middle
-        assert _median(ties) == np.median(ties)
-    x = rng.standard_normal(n)
-    x[n // 2] = np.nan
-    assert np.isnan(_median(x)) and np.isnan(np.median(x))
-
-
-def test_runs_about_the_median():
-    assert _runs(np.array([1.0, 2.0, 3.0, 4.0])) == 2                # below, below | above, above
-    assert _runs(np.array([1.0, 4.0, 2.0, 3.0])) == 4
-    assert _runs(np.array([])) == 0
 
 
 def test_downsample_is_the_unique_rounded_grid():

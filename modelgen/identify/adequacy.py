@@ -27,26 +27,9 @@ PREFIX = "adequacy_"
 STATISTICS = ("r2", "structured", "runs")
 
 
-def _median(x: np.ndarray) -> float:
-    """``np.median(x)`` of a 1-D float array by one partition: the same value (the middle
-    order statistic, or the mean of the two, NaN when ``x`` holds a NaN) without the generic
-    reduction's wrapping, which was 2 % of a warm study's main process (py-spy)."""
-    n = x.size
-    h = n // 2
-    if n % 2:
-        part = np.partition(x, [h, n - 1])
-        middle = part[h]
-    else:
-        part = np.partition(x, [h - 1, h, n - 1])
-        middle = (part[h - 1] + part[h]) / 2.0
-    return float("nan") if np.isnan(part[-1]) else middle
-
-
 def _runs(x: np.ndarray) -> int:
     """Number of runs of one sign in ``x`` about its median (zeros dropped)."""
-    if not x.size:
-        return 0
-    s = np.sign(x - _median(x))
+    s = np.sign(x - np.median(x))
     s = s[s != 0]
     return int(1 + np.count_nonzero(s[1:] != s[:-1])) if s.size else 0
 

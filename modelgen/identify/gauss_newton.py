@@ -16,6 +16,7 @@ exactly degenerate direction and the parameters that load on it.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -128,6 +129,7 @@ def _damped_step(fun, step, theta, r, J, cost, lam, lo, hi):
     return None, lam, diverged == 12
 
 
+@functools.lru_cache(maxsize=256)
 def fast_length(n: int) -> int:
     """The smallest ``2^a 3^b 5^c >= n`` (n >= 1): ``scipy.fft.next_fast_len(n, real=True)``
     (pocketfft's good size of a real transform; equal for every n up to 300 000 and beyond,
