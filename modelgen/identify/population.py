@@ -202,40 +202,11 @@ def fit_population(estimates, covariances, names=None, log=None, max_iter: int =
     log = np.asarray(log, dtype=bool)
     y, Cz = transform(x, covariances, log)
     obs = observed_components(y, Cz)
-    return _fit(_Transformed(y, Cz, obs, None), names, log, max_iter, tol, start)
-
-
-@dataclass
-class _Transformed:
-    """The applications' estimates in the population's space (:func:`transform`), their
-    observed components and information (:func:`_information`; None: not computed yet).
-    Every one of them is row by row, so a resample of the applications is the same rows of
-    them (:meth:`rows`): :func:`replicate_populations` transforms and inverts once."""
-
-    y: np.ndarray
-    Cz: np.ndarray
-    obs: np.ndarray
-    information: tuple | None
-
-    def rows(self, rows: np.ndarray) -> _Transformed:
-        if self.information is None:
-            try:
-                self.information = _information(self.y, self.Cz, self.obs)
-            except np.linalg.LinAlgError:     # each resample then inverts its own rows
-                self.information = ()
-        information = (self.information[0][rows], self.information[1][rows]) if self.information else None
-        return _Transformed(self.y[rows], self.Cz[rows], self.obs[rows], information)
-
-
-def _fit(data: _Transformed, names, log, max_iter: int, tol: float, start) -> Population:
-    """:func:`fit_population` on the transformed applications ``data``."""
-    y, Cz, obs = data.y, data.Cz, data.obs
     counts = obs.sum(axis=0)
     if np.any(counts < 2):
         missing = [names[j] for j in np.flatnonzero(counts < 2)]
         raise ValueError(f"fewer than two applications determine {', '.join(missing)}")
-    A, b = data.information if data.information is not None else _information(y, Cz, obs)
-    p = y.shape[1]
+    A, b = _information(y, Cz, obs)
     # start: precision-free moments of the observed components
     mean = np.array([np.mean(y[obs[:, j], j]) for j in range(p)])
     var0 = np.array([np.var(y[obs[:, j], j]) for j in range(p)])
@@ -346,15 +317,12 @@ def replicate_populations(estimates, covariances, population: Population, n_repl
     C = np.asarray(covariances, dtype=np.float64)
     words = [int(w) for w in np.atleast_1d(seed)]
     rng = np.random.default_rng(np.random.SeedSequence(words + [0x5EED]))
-    log = np.asarray(population.log, dtype=bool)
-    y, Cz = transform(x, C, log)
-    every = _Transformed(y, Cz, observed_components(y, Cz), None)
     out = []
     for _ in range(int(n_replicates)):
         rows = rng.integers(0, x.shape[0], x.shape[0])
         try:
-            out.append(_fit(every.rows(rows), population.names, log, max_iter, tol,
-                            (population.mean, population.cov)))
+            out.append(fit_population(x[rows], C[rows], population.names, population.log, max_iter=max_iter,
+                                      tol=tol, start=(population.mean, population.cov)))
         except (ValueError, np.linalg.LinAlgError):
             continue
     return out
