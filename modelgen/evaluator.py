@@ -17,10 +17,10 @@ import numpy as np
 
 from .parameters import broadcast
 
-#: a set whose |max Re| is at most this many eps times ||A||_F is neutral (:meth:`Evaluator.neutral`)
+#: a set whose |max Re| is at most this many eps times ||A||_F is marginal (:meth:`Evaluator.neutral`)
 NEUTRAL_ULPS = 1000.0
-NEUTRAL = ("neutral: max Re {value:.3g} 1/s is within the eigenvalues' round-off ({tol:.3g} 1/s) of 0, "
-           "neither stable nor unstable")
+NEUTRAL = ("marginal: max Re {value:.3g} 1/s is within the eigenvalues' round-off ({tol:.3g} 1/s) of 0: no mode "
+           "grows, counted stable (its stability rests on damping the model does not have)")
 
 
 class Evaluator(abc.ABC):
@@ -63,24 +63,31 @@ class Evaluator(abc.ABC):
         return why
 
     def neutral(self, params, values: np.ndarray) -> np.ndarray:
-        """Reasons (object (N,), "" where none) for the sets whose max Re ``values`` lies within
-        the eigenvalues' round-off of 0, :data:`NEUTRAL_ULPS` eps ||A||_F: a neutral set (an
-        undamped structure below its flutter boundary has max Re = +-3e-16 by round-off) is
-        neither stable nor unstable, and its sign is not a verdict. Only the sets with
-        |max Re| within 10^4 times that bound at the defaults (:meth:`_neutral_screen`) have
-        their state matrix evaluated."""
+        """Reasons (object (N,), "" where none) for the *marginal* sets: those whose max Re
+        ``values`` lies within the eigenvalues' round-off of 0, :data:`NEUTRAL_ULPS` eps ||A||_F.
+        An undamped structure below its flutter boundary has max Re = +-3e-16 by round-off: no
+        mode grows, and the sign of the round-off is not a verdict. :meth:`max_real` enters
+        such a set as minus its bound, so it is counted stable, never unstable by round-off
+        (the FE study's marginal modes enter the same way, :func:`modelgen.fe.stability.decisive_max_real`)."""
         values = np.asarray(values, dtype=np.float64)
         why = np.full(values.shape, "", dtype=object)
+        hit, tol = self.marginal_sets(params, values)
+        why[hit] = [NEUTRAL.format(value=v, tol=t) for v, t in zip(values[hit], tol)]
+        return why
+
+    def marginal_sets(self, params, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(indices, bounds)`` of the marginal sets among max Re ``values`` (N,) and their
+        round-off bounds in 1/s. Only the sets with |max Re| within 10^4 times the bound at
+        the defaults (:meth:`_neutral_screen`) have their state matrix evaluated."""
         near = np.flatnonzero(np.abs(values) <= self._neutral_screen())
         if not near.size:
-            return why
+            return near, np.empty(0)
         P = self.parameter_array(params)
         P = np.broadcast_to(P, (P.shape[0], values.size))[:, near]
         A = np.asarray(self.state_matrix(dict(zip(self.parameter_names, P))), dtype=np.float64)
         tol = NEUTRAL_ULPS * np.finfo(np.float64).eps * np.sqrt(np.sum(A * A, axis=(1, 2)))
         hit = np.abs(values[near]) <= tol
-        why[near[hit]] = [NEUTRAL.format(value=v, tol=t) for v, t in zip(values[near][hit], tol[hit])]
-        return why
+        return near[hit], tol[hit]
 
     def _neutral_screen(self) -> float:
         """|max Re| below which a set's state matrix is looked at by :meth:`neutral`: 10^4 times
@@ -94,29 +101,14 @@ class Evaluator(abc.ABC):
             screen = self._screen = max(1e-8, 1e4 * NEUTRAL_ULPS * np.finfo(np.float64).eps * norm)
         return screen
 
-    def _without_neutral(self, params, values: np.ndarray) -> np.ndarray:
-        """``values`` (max Re) with NaN at the :meth:`neutral` sets."""
+    def _marginal_as_stable(self, params, values: np.ndarray) -> np.ndarray:
+        """``values`` (max Re) with each marginal set at minus its round-off bound."""
         values = np.asarray(values, dtype=np.float64)
-        why = self.neutral(params, values)
-        if (why != "").any():
-            values = values.copy()
-            values[why != ""] = np.nan
-        return values
-
-    def _with_neutral(self, params, valid: np.ndarray, reason: np.ndarray):
-        """``(valid, reason)`` with the valid sets that are :meth:`neutral` made invalid."""
-        idx = np.flatnonzero(valid)
-        if not idx.size:
-            return valid, reason
-        P = np.broadcast_to(self.parameter_array(params), (len(self.parameter_names), valid.size))[:, idx]
-        sub = dict(zip(self.parameter_names, P))
-        why = self.neutral(sub, self.max_real(sub, neutral=False))
-        hit = idx[why != ""]
+        hit, tol = self.marginal_sets(params, values)
         if hit.size:
-            valid, reason = valid.copy(), reason.astype(object)
-            valid[hit], reason[hit] = False, why[why != ""]
-            reason = reason.astype(str)
-        return valid, reason
+            values = values.copy()
+            values[hit] = -tol
+        return values
 
     @abc.abstractmethod
     def validity(self, params) -> tuple[np.ndarray, np.ndarray]:
@@ -136,9 +128,10 @@ class Evaluator(abc.ABC):
 
     def max_real(self, params, neutral: bool = True) -> np.ndarray:
         """Largest real part of the finite eigenvalues, (N,); stable iff < 0; NaN for an
-        invalid set and (``neutral``) for a :meth:`neutral` one."""
+        invalid set; with ``neutral`` a :meth:`neutral` (marginal) set enters as minus its
+        round-off bound, counted stable (``neutral=False``: the raw value, for root finding)."""
         values = np.ascontiguousarray(self.eigenvalues(params)[:, 0].real)
-        return self._without_neutral(params, values) if neutral else values
+        return self._marginal_as_stable(params, values) if neutral else values
 
     def is_stable(self, params) -> np.ndarray:
         """bool (N,): every finite eigenvalue has a negative real part (False where invalid)."""

@@ -132,7 +132,7 @@ class ReferenceEvaluator(Evaluator):
     def validity(self, params=None):
         """(valid bool (N,), reason str (N,)) -- the first failed condition, "" where valid."""
         _, valid, reason = self._steady(self.parameter_array(params))
-        return self._with_neutral(params, valid, reason)
+        return valid, reason
 
     def matrices(self, params=None):
         """MAD matrices (M, D, K) at the steady state, each (N, n, n) with n = len(mad coords)."""

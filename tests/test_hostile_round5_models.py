@@ -238,12 +238,13 @@ def _hoffmann_eigenvalues(mu, m=1.0, k1=17.5, k2=18.0, k=10.0, c1=0.7471, c2=0.5
     return np.linalg.eigvals(A)
 
 
-def test_undamped_hoffmann_below_its_flutter_boundary_is_neutral_not_a_verdict():
+def test_undamped_hoffmann_below_its_flutter_boundary_is_marginal_counted_stable():
     """Undamped, the minimal model's eigenvalues are purely imaginary below the closed-form
     flutter boundary mu* = ((k1 - k2)^2 + k^2)/(2 k k2) = 0.27847 (Hoffmann et al. 2002): max Re
     is round-off, +-3e-16, and its sign decided 'stable' for 13 and 'unstable' for 171 of 200
-    such sets in the C evaluator. Now every evaluator calls such a set neutral (invalid, with
-    the reason), and just above mu* the set is unstable with the independent growth rate."""
+    such sets in the C evaluator. Now every evaluator calls such a set marginal: valid, max Re
+    minus its round-off bound (counted stable: no mode grows), the reason from ``neutral``; just
+    above mu* the set is unstable with the independent growth rate."""
     k1, k2, k = 17.5, 18.0, 10.0
     mu_star = ((k1 - k2) ** 2 + k ** 2) / (2 * k * k2)
     mus = np.concatenate([np.linspace(0.0, 0.999 * mu_star, 40), [1.01 * mu_star, 0.4]])
@@ -254,19 +255,18 @@ def test_undamped_hoffmann_below_its_flutter_boundary_is_neutral_not_a_verdict()
     for backend in BACKENDS:
         ev = model.evaluator(backend)
         values = ev.max_real(p)
-        assert np.isnan(values[:40]).all(), backend
+        assert ((values[:40] < 0) & (values[:40] > -1e-10)).all(), backend
         assert np.allclose(values[40:], expected, rtol=1e-9), backend
-        valid, reason = ev.validity(p)
-        assert not valid[:40].any() and valid[40:].all()
-        assert all(r.startswith("neutral: max Re") for r in reason[:40])
-        assert not ev.is_stable(p)[40:].any()
+        assert ev.validity(p)[0].all()
+        reason = ev.neutral(p, ev.max_real(p, neutral=False))
+        assert all(r.startswith("marginal: max Re") for r in reason[:40]) and not any(reason[40:])
 
 
 def test_damped_hoffmann_critical_coefficient_matches_an_independent_bisection():
     """The default (damped) model's stability boundary: brentq on the hand-built matrices'
     eigenvalues gives mu_c = 0.391628; the tool's max Re changes sign at the same mu to 1e-9
-    (its raw max Re, ``neutral=False``; at the root itself the set is neutral), and the damped
-    sets next to it keep their verdicts (not neutral: |max Re| >> round-off)."""
+    (its raw max Re, ``neutral=False``; at the root itself the set is marginal, counted stable),
+    and the damped sets next to it keep their verdicts (|max Re| >> round-off)."""
     from scipy.optimize import brentq
 
     mu_c = brentq(lambda x: _hoffmann_eigenvalues(x).real.max(), 0.05, 1.5, xtol=1e-14)
@@ -274,8 +274,8 @@ def test_damped_hoffmann_critical_coefficient_matches_an_independent_bisection()
     ev = modelgen.load_model("hoffmann_coulomb").evaluator("c")
     tool = brentq(lambda x: float(ev.max_real({"mu": np.array([x])}, neutral=False)[0]), 0.05, 1.5, xtol=1e-14)
     assert tool == pytest.approx(mu_c, abs=1e-9)
-    assert np.isnan(ev.max_real({"mu": np.array([tool])})[0])          # on the boundary: neutral
-    assert ev.validity({"mu": np.array([tool])})[1][0].startswith("neutral: max Re")
+    assert -1e-10 < ev.max_real({"mu": np.array([tool])})[0] < 0      # on the boundary: marginal
+    assert ev.neutral({"mu": np.array([tool])}, np.array([0.0]))[0].startswith("marginal: max Re")
     values = ev.max_real({"mu": np.array([mu_c - 1e-3, mu_c + 1e-3])})
     assert values[0] < 0 < values[1]
 
@@ -424,11 +424,11 @@ def test_m0_with_a_dense_or_zero_imaginary_stiffness_reads_the_same_matrix(tmp_p
 
 
 @pytest.mark.slow
-def test_fe_study_calls_an_undamped_brake_below_its_flutter_boundary_neutral_not_stable(tmp_path):
+def test_fe_study_counts_an_undamped_brake_below_its_flutter_boundary_marginal_stable(tmp_path):
     """The Hoffmann brake as matrices (tests/data/fe_hoffmann) without damping: below the
     closed-form flutter boundary mu* = 0.2785 every eigenvalue is on the imaginary axis, marginal
-    within its accuracy. The study's step entered such a set's max Re as -tolerance, so
-    P(stable) counted it stable; it is now NaN (not determined) with the reason, while a set
+    within its accuracy: the study's step enters such a set's max Re as -tolerance (counted
+    stable, no mode grows) and counts it marginal, as the law-based evaluators do, while a set
     above mu* is unstable with the independent growth rate."""
     from modelgen.fe.study import FEStability, FEStudyOptions
 
@@ -436,10 +436,9 @@ def test_fe_study_calls_an_undamped_brake_below_its_flutter_boundary_neutral_not
     step = FEStability(modelgen.load_model(path), FEStudyOptions(solver="full"))
     mu = np.array([0.1, 0.25, 0.35])
     values = step.max_real({"mu": mu}, np.arange(3))
-    assert np.isnan(values[:2]).all()
+    assert (values[:2] < 0).all()
     assert values[2] == pytest.approx(_hoffmann_eigenvalues(0.35, c1=0.0, c2=0.0).real.max(), rel=1e-9)
-    reasons = step.reasons({"mu": mu}, np.arange(3))
-    assert all(r.startswith("neutral: max Re") for r in reasons[:2]) and reasons[2] == ""
+    assert list(step.reasons({"mu": mu}, np.arange(3))) == ["", "", ""]
     assert step.report["verdicts"]["marginal"] == 2
 
 
@@ -509,11 +508,11 @@ def test_m0_in_t_mm_s_gives_the_same_eigenvalues(tmp_path, capsys):
     assert results[0]["verdict"] == results[1]["verdict"]
 
 
-def test_a_stiff_undamped_brake_below_its_flutter_boundary_is_neutral_too(tmp_path):
+def test_a_stiff_undamped_brake_below_its_flutter_boundary_is_marginal_too(tmp_path):
     """The same brake with stiffnesses 1e15 times larger (1.75e16 N/m): the eigenvalues (1.3e8
     rad/s) and their round-off (max Re ~ 1e-8..1e-7 1/s) are larger too, above the former
-    fixed screen of 1e-8 1/s; the neutral bound and its screen scale with ||A||, so the sets
-    are still neutral, and mu* is unchanged (a ratio)."""
+    fixed screen of 1e-8 1/s; the marginal bound and its screen scale with ||A||, so the sets
+    are still marginal (counted stable), and mu* is unchanged (a ratio)."""
     path = tmp_path / "stiff.toml"
     path.write_text(f'[model]\nname = "stiff_coulomb"\nmechanics = "{MODELS / "hoffmann.toml"}"\n'
                     f'friction = "{MODELS / "coulomb.toml"}"\n\n[defaults]\n'
@@ -522,7 +521,35 @@ def test_a_stiff_undamped_brake_below_its_flutter_boundary_is_neutral_too(tmp_pa
     mus = np.linspace(0.0, 0.27, 28)
     raw = ev.max_real({"mu": mus}, neutral=False)
     assert np.abs(raw).max() > 1e-8
-    assert np.isnan(ev.max_real({"mu": mus})).all()
+    assert (ev.max_real({"mu": mus}) < 0).all()
+    assert all(r.startswith("marginal") for r in ev.neutral({"mu": mus}, raw))
     above = ev.max_real({"mu": np.array([0.3])})[0]
     assert above == pytest.approx(_hoffmann_eigenvalues(0.3, k1=1.75e16, k2=1.8e16, k=1e16, c1=0.0, c2=0.0)
                                   .real.max(), rel=1e-8)
+
+
+def test_a_study_counts_marginal_applications_stable_and_says_so(tmp_path):
+    """The study's stability step of a law-based model: applications whose nominal set is
+    marginal (the undamped brake below mu*) are counted stable, and the step's summary names
+    them (results.MODEL.marginal: the console and the report print its sentence); P(stable) is
+    then the share below the closed-form flutter boundary. Before, such sets were NaN: the
+    study called 323 of the default procedure's 461 applications failed and the Coulomb law
+    inadequate for its own data."""
+    from modelgen.uq.study import _EvaluatorStep
+
+    model = modelgen.load_model("hoffmann_coulomb")
+    step = _EvaluatorStep(model.evaluator("c"), "c")
+    k1, k2, k = 17.5, 18.0, 10.0
+    mu_star = ((k1 - k2) ** 2 + k ** 2) / (2 * k * k2)
+    mus = np.linspace(0.1, 0.5, 41)
+    n = mus.size
+    values = step.max_real({"c1": np.zeros(n), "c2": np.zeros(n), "mu": mus}, np.arange(100, 100 + n))
+    below = mus < mu_star
+    assert ((values < 0) == below).all()
+    summary = step.marginal_summary()
+    assert summary["applications"] == int(below.sum()) == 18
+    assert summary["ids"] == list(range(100, 100 + int(below.sum())))
+    assert summary["sentence"].startswith("18 applications counted stable are only marginally stable")
+    damped = _EvaluatorStep(model.evaluator("c"), "c")
+    damped.max_real({"mu": mus}, np.arange(n))
+    assert damped.marginal_summary() is None

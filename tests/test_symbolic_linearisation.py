@@ -127,10 +127,10 @@ def test_undamped_coulomb_crossing_is_the_flutter_boundary(coulomb):
     # (K11 - K22)^2 + 4 (K12 + mu k2) K21 changes sign:
     mu_c = -((K11 - K22) ** 2 + 4 * K12 * K21) / (4 * K21 * d["k2"])
     undamped = {"c1": 0.0, "c2": 0.0}
-    # below mu_c every eigenvalue is on the imaginary axis (a neutral set: no verdict), above it
-    # one pair has Re > 0
+    # below mu_c every eigenvalue is on the imaginary axis (a marginal set: counted stable, at
+    # minus its round-off bound), above it one pair has Re > 0
     assert abs(ev.max_real({**undamped, "mu": mu_c * 0.99}, neutral=False)[0]) < 1e-9
-    assert np.isnan(ev.max_real({**undamped, "mu": mu_c * 0.99})[0])
+    assert -1e-9 < ev.max_real({**undamped, "mu": mu_c * 0.99})[0] < 0
     assert ev.max_real({**undamped, "mu": mu_c * 1.01})[0] > 1e-3
     mu_num = crossing(ev, undamped, 0.5 * mu_c, 1.5 * mu_c, threshold=1e-6)
     assert mu_num == pytest.approx(mu_c, rel=1e-6)

@@ -224,7 +224,7 @@ class GeneratedEvaluator(Evaluator):
         code = self._codes(p)
         table = np.array(("",) + self.reasons, dtype=object)
         reason = np.where(bad, why, table[code])
-        return self._with_neutral(params, (code == 0) & ~bad, reason.astype(str))
+        return (code == 0) & ~bad, reason.astype(str)
 
     def matrices(self, params):
         """MAD matrices ``(M, D, K)`` of eq. (1), each (N, n, n)."""
@@ -250,10 +250,11 @@ class GeneratedEvaluator(Evaluator):
         return self._masked(params, self._eigenvalues_of, np.nan)
 
     def max_real(self, params, neutral: bool = True) -> np.ndarray:
-        """Largest real part of the finite eigenvalues, (N,) (NaN for invalid sets and, with
-        ``neutral``, for :meth:`~modelgen.evaluator.Evaluator.neutral` ones)."""
+        """Largest real part of the finite eigenvalues, (N,) (NaN for invalid sets; with
+        ``neutral`` a :meth:`~modelgen.evaluator.Evaluator.neutral` (marginal) set enters as
+        minus its round-off bound)."""
         values = self._masked(params, self._max_real_of, np.nan)
-        return self._without_neutral(params, values) if neutral else values
+        return self._marginal_as_stable(params, values) if neutral else values
 
     def is_stable(self, params) -> np.ndarray:
         """Sign-only stability (Routh-Hurwitz on the characteristic polynomial), bool (N,).

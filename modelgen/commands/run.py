@@ -219,6 +219,8 @@ def _echo_results(summary: dict, out_dir, seconds: float) -> None:
             click.echo(f"{name}: {r['p_stable_agreement']['sentence']}")
         if fit.get("sentence"):
             click.echo(f"{name}: {fit['sentence']}")
+        if (r.get("marginal") or {}).get("sentence"):
+            click.echo(f"{name}: {r['marginal']['sentence']}")
     if summary["data"].get("synthetic"):
         click.echo("data: the built-in synthetic procedure (demonstration numbers, not a measurement; "
                    "give yours with --data)")

@@ -216,8 +216,6 @@ class FEStability:
         self.coefficient = model.spec.mechanics.coefficient
         self.assigned: dict[str, dict[int, float]] = {}
         self.failed: dict[int, str] = {}
-        #: parameter set (its bytes, model units) -> why it is neutral (:meth:`_neutral`)
-        self.neutral_sets: dict[bytes, str] = {}
         self.reduced = None
         self.report: dict = {}
         self.map = None
@@ -264,12 +262,9 @@ class FEStability:
         full = self._params(params, applications)
         _, reason = self.full.validity(full)
         reason = np.asarray(reason, dtype=object)
-        P = self.full.parameter_array(full)
         for i, app in enumerate(applications):
             if int(app) in self.failed:
                 reason[i] = self.failed[int(app)]
-            elif reason[i] == "" and P[:, i].tobytes() in self.neutral_sets:
-                reason[i] = self.neutral_sets[P[:, i].tobytes()]
         return reason
 
     def max_real(self, params: dict, applications: np.ndarray, nominal: np.ndarray | None = None) -> np.ndarray:
@@ -292,7 +287,6 @@ class FEStability:
         tolerance = exact_tol if exact_tol is not None else [self._reduced_tolerance()] * n
         values = np.array([decisive_max_real(lam_i, tol_i) for lam_i, tol_i in zip(lam, tolerance)])
         verdicts = [verdict(lam_i, tol_i) for lam_i, tol_i in zip(lam, tolerance)]
-        self._neutral(P, values, verdicts, lam, tolerance)
         verdicts = self._without_failed(values, verdicts, applications)
         nominal = np.zeros(n, dtype=bool) if nominal is None else np.asarray(nominal, dtype=bool)
         self._report_modes(lam, tolerance, applications, nominal, verdicts, exact_tol is not None)
@@ -331,19 +325,6 @@ class FEStability:
                       "discs of the rest (modelgen.fe.continuation); LAPACK for the sets not accepted"}
         return lam, exact, exact_tol
 
-    def _neutral(self, P: np.ndarray, values: np.ndarray, verdicts: list, lam: list, tolerance: list) -> None:
-        """Max Re NaN (in place) of the sets whose verdict is marginal: no mode beyond its
-        accuracy on the unstable side, one within it (an undamped structure below its flutter
-        boundary): neither stable nor unstable, never counted stable; :meth:`reasons` says so."""
-        for i in np.flatnonzero([v == MARGINAL for v in verdicts]):
-            lam_i = np.asarray(lam[i], dtype=complex).reshape(-1)
-            tol_i = np.broadcast_to(np.asarray(tolerance[i], dtype=float), lam_i.shape)
-            k = int(np.argmax(np.where(np.abs(lam_i.real) <= tol_i, lam_i.real, -np.inf)))
-            self.neutral_sets[P[:, i].tobytes()] = (
-                f"neutral: max Re {lam_i[k].real:.3g} 1/s ({abs(lam_i[k].imag) / (2 * np.pi):.4g} Hz) is within its "
-                f"accuracy {tol_i[k]:.3g} 1/s of 0 and no mode is unstable beyond it: neither stable nor unstable")
-            values[i] = np.nan
-
     def _without_failed(self, values: np.ndarray, verdicts: list, applications: np.ndarray) -> list:
         """Max Re NaN (in place) and verdict "invalid" of the sets of failed applications."""
         if not self.failed:
@@ -369,8 +350,8 @@ class FEStability:
                           if per_eigenvalue else
                           f"{tolerance[0]:.3g} 1/s: the larger of the reduced model's measured max-Re error at the "
                           "held-back sets and the full solves' own eigenvalue accuracy there"),
-            "rule": "|Re λ| <= tolerance: marginal (sign unknown), counted apart and never unstable; a set whose "
-                    "modes are marginal or stable is neutral: max Re NaN (not determined), never counted stable"}
+            "rule": "|Re λ| <= tolerance: marginal (sign unknown), counted apart and never unstable; it enters max Re "
+                    "as -tolerance"}
 
     def _full_solves(self, P: np.ndarray, applications: np.ndarray) -> list[np.ndarray]:
         started = time.perf_counter()

@@ -161,6 +161,9 @@ class _EvaluatorStep:
 
     def __init__(self, evaluator, backend: str, law=None):
         self.evaluator, self.backend, self.law = evaluator, backend, law
+        #: application id -> its nominal set's round-off bound (1/s), for the applications whose
+        #: nominal set is marginal (max Re within round-off of 0: counted stable, said so)
+        self.marginal: dict[int, float] = {}
 
     def _outside(self, params: dict) -> np.ndarray:
         """Per set: why its law parameters (model units) have the wrong sign for the law's
@@ -178,9 +181,27 @@ class _EvaluatorStep:
         n = len(next(iter(params.values())))
         if n == 0:
             return np.empty(0)
-        values = np.asarray(self.evaluator.max_real(params), dtype=np.float64).reshape(n).copy()
+        values = np.asarray(self.evaluator.max_real(params, neutral=False), dtype=np.float64).reshape(n).copy()
+        hit, bound = self.evaluator.marginal_sets(params, values)
+        values[hit] = -bound          # counted stable, as Evaluator.max_real enters a marginal set
+        if applications is not None and hit.size:
+            at = np.ones(n, dtype=bool) if nominal is None else np.asarray(nominal, dtype=bool).reshape(n)
+            self.marginal.update({int(applications[i]): float(b) for i, b in zip(hit, bound) if at[i]})
         values[self._outside(params) != ""] = np.nan
         return values
+
+    def marginal_summary(self) -> dict | None:
+        """``results.MODEL.marginal``: how many applications' nominal sets are marginal, the rule
+        and a sentence; None when there are none."""
+        if not self.marginal:
+            return None
+        k = len(self.marginal)
+        return {"applications": k, "ids": sorted(self.marginal),
+                "rule": "|max Re| <= 1000 eps ||A||_F: no mode grows; counted stable (enters as minus the bound)",
+                "sentence": (f"{k} application{'' if k == 1 else 's'} counted stable {'is' if k == 1 else 'are'} only "
+                             "marginally stable: every eigenvalue lies on the imaginary axis within round-off "
+                             "(an undamped structure below its flutter boundary), so no mode grows, but the verdict "
+                             "rests on damping the model does not have")}
 
     def reasons(self, params: dict, applications=None) -> np.ndarray:
         _, reason = self.evaluator.validity(params)
@@ -756,6 +777,8 @@ def _run(data, columns, plan: StudyPlan, evaluators: dict, executor: Executor, s
                 ms.summary["similarity"] = scales[n]
             if ms.fe is not None:
                 ms.summary["fe"] = ms.fe.summary()
+            elif getattr(steps[n], "marginal", None):
+                ms.summary["marginal"] = steps[n].marginal_summary()
     added = run_addons(studies, sims, options, stages)
     if options.mc > 0:
         for k, ms in enumerate(studies.values()):
