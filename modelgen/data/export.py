@@ -252,6 +252,7 @@ def _block(lines, i, header, index, sep, decimal, units_row, path, clock=None):
                                     f"{fields[probe][:40]!r}; a reading profile reads time as a number in its "
                                     f"unit (s, ms, ...) or as ISO 8601 stamps (2024-05-01 10:00:01.5)",
                                     source=str(path))
+            _require_end_of_data(lines, i, header, width, sep, decimal, probe, header_line, path)
             break
         rows.append(fields)
         numbers.append(i + 1)
@@ -262,3 +263,28 @@ def _block(lines, i, header, index, sep, decimal, units_row, path, clock=None):
     values = {c: (_stamp_values(rows, k, c, numbers, path, clock) if stamped and c == time_column
                   else _column_values(rows, k, decimal, c, numbers, path)) for c, k in index.items()}
     return Block(header, values, np.array(numbers, dtype=np.int64), units, {}, header_line), i
+
+
+def _require_end_of_data(lines, i, header, width, sep, decimal, probe, header_line, path) -> None:
+    """Line ``i`` is not a data row and would end the block: refuse when data rows follow it
+    before the next header (a row with a field missing, a logger's ``Pause`` line in the
+    middle of the data). Ending the block there would move every later row into the
+    metadata and analyse the application on its first part alone, without a word."""
+    following = 0
+    for line in lines[i + 1:]:
+        if not line.strip():
+            continue
+        fields = _split(line, sep)
+        if fields == header or not _is_data(fields, width, decimal, probe):
+            break
+        following += 1
+    if following:
+        text = lines[i].strip()
+        shown = repr(text if len(text) <= 40 else text[:40] + "...")
+        fields = _split(lines[i], sep)
+        shape = (f"{len(fields)} field(s) where the header at line {header_line} has {len(header)}"
+                 if len(fields) < width else "its first column is not a number")
+        raise DataFileError(f"line {i + 1} holds {shown}, not a data row ({shape}), but {following} data row(s) "
+                            f"follow it: the data of the block under line {header_line} would end there and the "
+                            f"rows after it would be lost; remove the line or complete its fields", source=str(path))
+

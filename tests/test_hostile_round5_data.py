@@ -1,0 +1,85 @@
+"""Fifth hostile round, the measurement side: lab exports, CLI arguments and output folders
+written from the docs alone (README.md, docs/data.md, each command's --help), as a user with
+a real rig export would. Each test asserts the numbers read against the numbers written, or
+a one-line refusal naming the file, line or column (exit status 2).
+"""
+
+import numpy as np
+import pytest
+
+from modelgen.cli import main
+from modelgen.data import open_profiled
+
+PROFILE = """
+[profile]
+name = "tr7"
+[file]
+separator = "tab"
+decimal = ","
+units_row = true
+encoding = "cp1252"
+pattern = "*.txt"
+[applications]
+split = "file"
+[columns]
+time = { column = "Zeit", unit = "ms" }
+mu = { column = "Reibwert" }
+normal_force = { column = "Kraft", unit = "N" }
+"""
+
+
+def _export(path, n=300, interrupt=None):
+    """A German rig export (cp1252, tab, decimal comma, metadata lines, a units row): ``n``
+    rows of time in ms, force and COF; ``interrupt`` replaces data line 101 of the file
+    (a logger's marker line, a row with a field missing)."""
+    t = np.arange(n) * 10.0
+    mu = 0.4 + 0.01 * np.sin(t / 500.0)
+    lines = ["Prüfstand: TR-7", "Bediener: Müller", "", "Zeit\tKraft\tReibwert", "ms\tN\t-"]
+    lines += [f"{ti:.0f}\t{100 + k % 7:.1f}\t{m:.6f}".replace(".", ",") for k, (ti, m) in enumerate(zip(t, mu))]
+    if interrupt is not None:
+        lines[100] = interrupt(lines[100])
+    path.write_bytes(("\r\n".join(lines) + "\r\n").encode("cp1252"))
+    return path, t / 1000.0, mu
+
+
+def _one_line(capsys, argv):
+    status = main([str(a) for a in argv])
+    err = capsys.readouterr().err.strip()
+    assert status == 2 and len(err.splitlines()) == 1 and "Traceback" not in err, (status, err)
+    return err
+
+
+def test_a_profiled_export_is_read_number_for_number(tmp_path):
+    (tmp_path / "rig.toml").write_text(PROFILE)
+    path, t, mu = _export(tmp_path / "run_001.txt")
+    app = next(open_profiled(tmp_path / "rig.toml", path).applications())
+    assert app.status == "ok" and app.time.size == 300
+    assert np.allclose(app.time - app.time[0], t - t[0], rtol=0, atol=1e-12)
+    assert np.allclose(app.mu, np.round(mu, 6), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("interrupt, needle", [
+    (lambda line: "Pause", "'Pause'"),                               # a logger's marker line
+    (lambda line: line.rsplit("\t", 1)[0], "2 field(s)"),              # the last field lost
+])
+def test_a_line_inside_the_data_of_a_profiled_export_is_refused_not_the_end_of_its_data(tmp_path, capsys,
+                                                                                          interrupt, needle):
+    """Before, such a line ended the block: the 204 rows after it went into the file's
+    metadata ("after the last block") and the application was analysed on its first 95
+    rows (here "too short"; with a longer record `ok` on a part of its data), without a
+    word that anything was left out."""
+    (tmp_path / "rig.toml").write_text(PROFILE)
+    path, _, _ = _export(tmp_path / "run_001.txt", interrupt=interrupt)
+    line = _one_line(capsys, ["data", "info", "--profile", tmp_path / "rig.toml", path])
+    assert "run_001.txt" in line and "line 101" in line and needle in line and "204 data row(s) follow" in line
+
+
+def test_a_summary_row_after_the_data_of_a_profiled_export_stays_metadata(tmp_path):
+    """A trailing summary row (nothing after it) is not data and ends the block as before."""
+    (tmp_path / "rig.toml").write_text(PROFILE)
+    path, _, _ = _export(tmp_path / "run_001.txt")
+    path.write_bytes(path.read_bytes() + "Mittelwert\t103,0\t0,40\r\n".encode("cp1252"))
+    proc = open_profiled(tmp_path / "rig.toml", path)
+    app = next(proc.applications())
+    assert app.status == "ok" and app.time.size == 300
+    assert proc.file_metadata["run_001.txt"]["after the last block"] == {"text": ["Mittelwert\t103,0\t0,40"]}
