@@ -83,3 +83,25 @@ def test_a_summary_row_after_the_data_of_a_profiled_export_stays_metadata(tmp_pa
     app = next(proc.applications())
     assert app.status == "ok" and app.time.size == 300
     assert proc.file_metadata["run_001.txt"]["after the last block"] == {"text": ["Mittelwert\t103,0\t0,40"]}
+
+
+def _plain_csv(path, n_apps=2, n=200):
+    rows = ["time,application,mu,temperature,normal_force,velocity"]
+    for app in range(1, n_apps + 1):
+        rows += [f"{k * 0.01:.2f},{app},0.4,100,150,2" for k in range(n)]
+    return rows
+
+
+@pytest.mark.parametrize("broken, fields, far", [("3.48,1,0.4,100", 4, False), ("Pause", 1, False),
+                                                 pytest.param("3.48,1,0.4,100", 4, True, marks=pytest.mark.slow)])
+def test_a_plain_csv_row_with_other_fields_names_its_line(tmp_path, capsys, broken, fields, far):
+    """pyarrow's "Expected 6 columns, got 4: <row>" named the row's text, not where it is; in
+    a file of 10⁵ rows that is no help. ``far``: the row lies beyond the first 4 MB read block."""
+    rows = _plain_csv(tmp_path, n_apps=1000 if far else 2)
+    at = len(rows) - 50
+    rows[at] = broken
+    path = tmp_path / "rig.csv"
+    path.write_text("\n".join(rows) + "\n")
+    assert (path.stat().st_size > 4 * 2**20) == far
+    line = _one_line(capsys, ["data", "info", path])
+    assert "rig.csv" in line and f"line {at + 1} has {fields} field(s), the header 6" in line

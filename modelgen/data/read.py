@@ -708,6 +708,32 @@ def _metadata_hint(lines: list[str], layout: tuple) -> str:
     return ""
 
 
+def _width_hint(path: Path, layout: tuple, exc: Exception) -> str:
+    """For pyarrow's ``Expected N columns, got M: <row text>`` (which names no line): the
+    first line whose number of fields differs from the header's, found by reading the file
+    again with the csv module (the error path only); "" when there is none."""
+    if not re.search(r"Expected \d+ columns, got \d+", str(exc)):
+        return ""
+    import csv
+
+    try:
+        with open(path, newline="", encoding="utf-8-sig", errors="replace") as fh:
+            rows = csv.reader(fh, delimiter=layout[0])
+            width = None
+            for row in rows:
+                if width is None and row and _SEP_LINE.match(layout[0].join(row)):
+                    continue
+                if not row or not any(f.strip() for f in row):
+                    continue
+                if width is None:
+                    width = len(row)
+                elif len(row) != width:
+                    return f"; line {rows.line_num} has {len(row)} field(s), the header {width}"
+    except (OSError, csv.Error):
+        return ""
+    return ""
+
+
 def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
     import pyarrow as pa
 
@@ -718,8 +744,8 @@ def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
     try:
         header = _csv_reader(path, layout, None, None).schema.names
     except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
-        raise DataFileError(f"not a readable CSV file ({_brief(exc)}){_metadata_hint(lines, layout)}",
-                            source=str(path)) from None
+        hint = _metadata_hint(lines, layout) or _width_hint(path, layout, exc)
+        raise DataFileError(f"not a readable CSV file ({_brief(exc)}){hint}", source=str(path)) from None
     _missing(mapping, header, path)
     if layout[2] is not None:
         _check_units(path, header, layout[2], mapping)
@@ -747,11 +773,11 @@ def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
                                 f"({_brief(exc)})", source=str(path)) from None
         if "conversion error" in str(exc):
             raise _csv_text_error(path, layout, cols, exc) from None
-        raise DataFileError(f"not a readable CSV file ({_brief(exc)}){_metadata_hint(lines, layout)}",
-                            source=str(path)) from None
+        hint = _metadata_hint(lines, layout) or _width_hint(path, layout, exc)
+        raise DataFileError(f"not a readable CSV file ({_brief(exc)}){hint}", source=str(path)) from None
     except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
-        raise DataFileError(f"not a readable CSV file ({_brief(exc)}){_metadata_hint(lines, layout)}",
-                            source=str(path)) from None
+        hint = _metadata_hint(lines, layout) or _width_hint(path, layout, exc)
+        raise DataFileError(f"not a readable CSV file ({_brief(exc)}){hint}", source=str(path)) from None
     if n_rows == 0:
         raise DataFileError("no data rows", source=str(path))
 
