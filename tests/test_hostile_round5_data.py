@@ -105,3 +105,25 @@ def test_a_plain_csv_row_with_other_fields_names_its_line(tmp_path, capsys, brok
     assert (path.stat().st_size > 4 * 2**20) == far
     line = _one_line(capsys, ["data", "info", path])
     assert "rig.csv" in line and f"line {at + 1} has {fields} field(s), the header 6" in line
+
+
+def test_a_profile_split_by_a_column_of_text_ids_reads_each_test(tmp_path):
+    """A lab export names its tests (``T-01``, ``Probe 3``); the profile's ``split = "column"``
+    (docs/data.md: a new application where the id column's value changes) refused them:
+    "column 'Test' is not numeric: line 2 holds 'T-01'". A repeated name later in the file is
+    another application (the value changed twice), as with numeric ids."""
+    (tmp_path / "bycol.toml").write_text('[profile]\nname = "bycol"\n[applications]\nsplit = "column"\n'
+                                         'column = "Test"\n[columns]\ntime = { column = "t" }\n'
+                                         'mu = { column = "mu" }\n')
+    names, sizes = ["T-01", "Probe 3", "T-01"], [150, 120, 130]
+    rows, mus = ["Test,t,mu"], []
+    for name, n in zip(names, sizes):
+        mu = 0.3 + 0.1 * np.random.default_rng(n).random(n)
+        mus.append(np.round(mu, 5))
+        rows += [f"{name},{k * 0.01:.2f},{m:.5f}" for k, m in enumerate(mu)]
+    (tmp_path / "tests.csv").write_text("\n".join(rows) + "\n")
+    apps = list(open_profiled(tmp_path / "bycol.toml", tmp_path / "tests.csv").applications())
+    assert [a.source for a in apps] == ["tests.csv Test T-01", "tests.csv Test Probe 3", "tests.csv Test T-01"]
+    assert [a.status for a in apps] == ["ok"] * 3
+    for app, mu in zip(apps, mus):
+        assert np.array_equal(app.mu, mu)

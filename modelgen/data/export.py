@@ -167,11 +167,22 @@ def _column_values(rows: list[list[str]], index: int, decimal: str, name: str, l
         raise
 
 
+def _label_values(rows: list[list[str]], index: int, decimal: str) -> np.ndarray:
+    """A label column (an application id column): float64 when every value is a number (or
+    empty), else the texts themselves (object array, stripped; ``T-01``, ``Probe 3``)."""
+    texts = [r[index].strip().strip('"') for r in rows]
+    try:
+        return np.array([_number(t, decimal) for t in texts], dtype=np.float64)
+    except ValueError:
+        return np.array(texts, dtype=object)
+
+
 def read_export(path: Path, wanted: list[str], optional: list[str], *, separator: str | None, decimal: str,
-                units_row: bool, encoding: str) -> Export:
+                units_row: bool, encoding: str, labels: tuple = ()) -> Export:
     """Parse an export: every block whose header holds all ``wanted`` columns (and those of
     ``optional`` it has). Raises DataFileError naming the file when no header is found,
-    a value is not a number or the file cannot be read as ``encoding`` text."""
+    a value is not a number or the file cannot be read as ``encoding`` text. Columns in
+    ``labels`` (an application id column) may hold text (:func:`_label_values`)."""
     try:
         text = path.read_text(encoding=encoding)
     except UnicodeDecodeError as exc:
@@ -199,7 +210,7 @@ def read_export(path: Path, wanted: list[str], optional: list[str], *, separator
             pending.append((i + 1, lines[i]))
             i += 1
             continue
-        block, i = _block(lines, i, header, index, sep, decimal, units_row, path, clock)
+        block, i = _block(lines, i, header, index, sep, decimal, units_row, path, clock, labels)
         block.metadata = metadata_of(pending)
         block.n_metadata_lines = sum(1 for _, text in pending if text.strip())
         pending = []
@@ -226,7 +237,7 @@ def _first_block_metadata(blocks: list, file_lines: list, file_meta: dict) -> No
         file_meta.update(metadata_of(file_lines[:-n]))
 
 
-def _block(lines, i, header, index, sep, decimal, units_row, path, clock=None):
+def _block(lines, i, header, index, sep, decimal, units_row, path, clock=None, labels=()):
     """Read the block whose header is line ``i``; returns (Block, index of the next line)."""
     header_line = i + 1
     i += 1
@@ -261,6 +272,7 @@ def _block(lines, i, header, index, sep, decimal, units_row, path, clock=None):
     time_column = next(iter(index))
     stamped = bool(rows) and bool(ISO_STAMP.match(rows[0][index[time_column]]))
     values = {c: (_stamp_values(rows, k, c, numbers, path, clock) if stamped and c == time_column
+                  else _label_values(rows, k, decimal) if c in labels
                   else _column_values(rows, k, decimal, c, numbers, path)) for c, k in index.items()}
     return Block(header, values, np.array(numbers, dtype=np.int64), units, {}, header_line), i
 

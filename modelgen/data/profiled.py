@@ -133,7 +133,8 @@ class ProfiledProcedure(Procedure):
         wanted = [p.columns["time"].column] + [c for c in p.required_columns() if c != p.columns["time"].column]
         optional = [c.column for c in p.columns.values() if c.column and c.optional]
         export = read_export(path, wanted, optional, separator=p.separator, decimal=p.decimal,
-                             units_row=p.units_row, encoding=p.encoding)
+                             units_row=p.units_row, encoding=p.encoding,
+                             labels=(p.split_column,) if p.split == "column" else ())
         if p.units_row:
             for block in export.blocks:
                 self._check_units(path, block)
@@ -186,13 +187,17 @@ class ProfiledProcedure(Procedure):
             cuts = np.flatnonzero(np.diff(stroke)) + 1
         elif p.split == "column":
             ids = values[p.split_column]
-            cuts = np.flatnonzero((ids[1:] != ids[:-1]) & ~(np.isnan(ids[1:]) & np.isnan(ids[:-1]))) + 1
+            if ids.dtype == object:        # text ids (T-01, Probe 3): a new application where the text changes
+                cuts = np.flatnonzero(ids[1:] != ids[:-1]) + 1
+            else:
+                cuts = np.flatnonzero((ids[1:] != ids[:-1]) & ~(np.isnan(ids[1:]) & np.isnan(ids[:-1]))) + 1
         else:
             return [(np.arange(n), "")]
         bounds = [0, *cuts.tolist(), n]
         out = []
         for k, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:])):
-            label = (f" stroke {k + 1}" if p.split == "stroke" else f" {p.split_column} {values[p.split_column][lo]:g}")
+            label = (f" stroke {k + 1}" if p.split == "stroke"
+                     else f" {p.split_column} {_label(values[p.split_column][lo])}")
             out.append((np.arange(lo, hi), label))
         return out
 
@@ -268,6 +273,11 @@ def _derived_speed(time: np.ndarray, displacement: np.ndarray, alpha: float) -> 
     _, w = smooth_on_stamps(np.where(weights > 0, d, 0.0), t, alpha, weights=weights)
     out[stamped] = w
     return out
+
+
+def _label(value) -> str:
+    """An id column's value as the application's source names it (``3``, ``T-01``)."""
+    return value if isinstance(value, str) else f"{value:g}"
 
 
 def _common_folder(files: list[Path]) -> str:
