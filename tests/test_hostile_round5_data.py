@@ -127,3 +127,33 @@ def test_a_profile_split_by_a_column_of_text_ids_reads_each_test(tmp_path):
     assert [a.status for a in apps] == ["ok"] * 3
     for app, mu in zip(apps, mus):
         assert np.array_equal(app.mu, mu)
+
+
+def _records(path, factor):
+    rows = ["time,application,mu,temperature,normal_force,velocity"]
+    for app in (1, 2):
+        rows += [f"{(app * 100 + k * 0.01) * factor:.6g},{app},{0.4 + 0.001 * (k % 5)},100,150,2" for k in range(150)]
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def test_a_time_column_in_milliseconds_is_said_not_read_as_seconds_in_silence(tmp_path, capsys):
+    """Time in ms (a 100 Hz logger writes 0, 10, 20, ...) was read as seconds without a word:
+    every application `ok` at 0.1 Hz, and a rate-and-state fit on velocity steps `ok` with
+    D_c on its upper bound (100 m for 0.5) and b a fifth of the truth. The reader now notes
+    every application sampled at 1 s or slower, in data info, parameters.csv and the fit's
+    console; a record in seconds gets no note."""
+    import json
+
+    ms, s = _records(tmp_path / "ms.csv", 1000.0), _records(tmp_path / "s.csv", 1.0)
+    assert main(["data", "info", "--json", str(ms)]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert [a["rate_hz"] for a in info["applications"]] == pytest.approx([0.1, 0.1])
+    assert all(a["reader_notes"].startswith("sampling step 10 s (0.1 Hz), the time column read in seconds")
+               for a in info["applications"])
+    assert main(["data", "info", "--json", str(s)]) == 0
+    assert [a["reader_notes"] for a in json.loads(capsys.readouterr().out)["applications"]] == ["", ""]
+    assert main(["fit", "--data", str(ms), "--model", "hoffmann_coulomb", "--out", str(tmp_path / "fit"),
+                 "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "reader: 2 application(s): sampling step 10 s (0.1 Hz)" in out and 'time unit "ms"' in out

@@ -347,6 +347,21 @@ VELOCITY_SIGN_NOTE = ("velocity negative (a sliding direction): analysed as the 
                       "as the column is defined")
 
 
+#: a sampling step from which on the reader says that the time column is read in seconds
+SLOW_STEP_S = 1.0
+#: how that note starts (``modelgen fit`` prints it)
+SLOW_STEP_NOTE_START = "sampling step "
+
+
+def _slow_step_note(h: float) -> str:
+    """The note on an application sampled at a step of ``h`` >= :data:`SLOW_STEP_S` seconds:
+    the step a millisecond column read as seconds gives (1 kHz reads as 1 s, 100 Hz as 10 s),
+    and nothing else in the file says so: a law with dynamics fitted on it is fitted 1000
+    times too slow (a rate-and-state D_c on its upper bound, `ok`)."""
+    return (f"{SLOW_STEP_NOTE_START}{h:.4g} s ({_rate(h):.3g} Hz), the time column read in seconds: a column in "
+            f"milliseconds is read through a reading profile with the time unit \"ms\" (docs/data.md)")
+
+
 def _velocity_sign(prep: Preparation, arrays: dict) -> None:
     """The ``velocity`` column is the sliding speed: a negative value is the direction of
     sliding (a rig run the other way, a reciprocating stroke), and the analysed phase takes
@@ -395,6 +410,8 @@ def prepare_application(arrays: dict, first_row: int, options: ReadOptions | Non
     if isinstance(frame, list):
         return prep.fail(frame, _rate(sampling_step(time[prep.start:prep.stop])))
     prep.rate_hz = _rate(frame.h)
+    if frame.h >= SLOW_STEP_S:
+        prep.notes.append(_slow_step_note(frame.h))
     prep.grid = (frame.t0, frame.h)
     prep.inserted_at, prep.inserted_count = frame.inserted_at, frame.inserted_count
     prep.n_time_filled = frame.n_filled
