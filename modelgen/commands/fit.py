@@ -119,16 +119,12 @@ def command(data, profile, model, out, columns, jobs, refine, strategy, discover
 
 
 def _echo_time_unit_notes(procedure) -> None:
-    """The reader's notes that the time column may not be in seconds (a sampling step of 1 s
-    or more: a millisecond column read as seconds), on the console too: a fit of a law with
-    dynamics on such a record is `ok` with every time constant 1000 times too long."""
-    from ..data.validate import SLOW_STEP_NOTE_START
+    """The reader's time-unit notes (:func:`.reading.time_unit_lines`) on the console."""
+    from .reading import time_unit_lines
 
     preparation = getattr(procedure, "preparation", None)
-    notes = preparation().get("notes", {}) if callable(preparation) else {}
-    for note, count in notes.items():
-        if note.startswith(SLOW_STEP_NOTE_START):
-            click.echo(f"reader: {count} application(s): {note}")
+    for line in time_unit_lines(preparation().get("notes", {}) if callable(preparation) else {}):
+        click.echo(line)
 
 
 #: applications per task of the fit (the unit of its progress)

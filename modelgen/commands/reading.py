@@ -63,3 +63,14 @@ def data_source(data, profile, columns, options: ReadOptions):
     if not profile and len(data) <= 1:
         return data[0] if data else None
     return open_data(data, profile, columns, options)
+
+
+def time_unit_lines(notes: dict) -> list[str]:
+    """Console lines for the reader's notes (note -> applications) that the time column may
+    not be in seconds (a sampling step of 1 s or more: a millisecond column read as seconds;
+    a fit of a law with dynamics on such a record is `ok` with every time constant 1000
+    times too long)."""
+    from ..data.validate import SLOW_STEP_NOTE_START
+
+    return [f"reader: {count} application(s): {note}" for note, count in (notes or {}).items()
+            if note.startswith(SLOW_STEP_NOTE_START)]

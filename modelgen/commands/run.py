@@ -219,6 +219,10 @@ def _echo_results(summary: dict, out_dir, seconds: float) -> None:
             click.echo(f"{name}: {r['p_stable_agreement']['sentence']}")
         if fit.get("sentence"):
             click.echo(f"{name}: {fit['sentence']}")
+    from .reading import time_unit_lines
+
+    for line in time_unit_lines(summary["data"].get("info", {}).get("preparation", {}).get("notes")):
+        click.echo(line)
     if summary["data"].get("synthetic"):
         click.echo("data: the built-in synthetic procedure (demonstration numbers, not a measurement; "
                    "give yours with --data)")
