@@ -163,5 +163,5 @@ def test_a_time_column_in_milliseconds_is_said_not_read_as_seconds_in_silence(tm
 def test_the_time_unit_note_is_on_the_console_of_run(tmp_path, capsys):
     ms = _records(tmp_path / "ms.csv", 1000.0)
     assert main(["run", "--data", str(ms), "--models", "hoffmann_coulomb", "--out", str(tmp_path / "run"),
-                 "--bootstrap", "20", "--identification-draws", "0", "--no-sweeps", "--quiet"]) == 0
+                 "--bootstrap", "20", "--identification-draws", "0", "--no-sweeps"]) == 0
     assert "reader: 2 application(s): sampling step 10 s (0.1 Hz)" in capsys.readouterr().out
