@@ -165,3 +165,19 @@ def test_the_time_unit_note_is_on_the_console_of_run(tmp_path, capsys):
     assert main(["run", "--data", str(ms), "--models", "hoffmann_coulomb", "--out", str(tmp_path / "run"),
                  "--bootstrap", "20", "--identification-draws", "0", "--no-sweeps"]) == 0
     assert "reader: 2 application(s): sampling step 10 s (0.1 Hz)" in capsys.readouterr().out
+
+
+def test_an_excel_unicode_text_export_is_read_with_its_encoding_and_named_without(tmp_path, capsys):
+    """Excel's "Unicode text" is UTF-16 with a byte-order mark. Read through a profile saying
+    another encoding, the message showed NUL-separated characters as the file's "first line"
+    (``'ÿþP\\x00r\\x00ü\\x00...'``); it now says what the file is and which key reads it."""
+    path, t, mu = _export(tmp_path / "run_001.txt")
+    path.write_text(path.read_bytes().decode("cp1252"), encoding="utf-16")
+    (tmp_path / "rig.toml").write_text(PROFILE)
+    line = _one_line(capsys, ["data", "info", "--profile", tmp_path / "rig.toml", path])
+    assert "run_001.txt" in line and 'encoded as UTF-16 (byte-order mark), read as cp1252' in line
+    assert '[file] encoding = "utf-16"' in line
+    (tmp_path / "rig16.toml").write_text(PROFILE.replace('"cp1252"', '"utf-16"'))
+    app = next(open_profiled(tmp_path / "rig16.toml", path).applications())
+    assert app.status == "ok" and np.allclose(app.mu, np.round(mu, 6), rtol=0, atol=1e-12)
+    assert np.allclose(app.time - app.time[0], t - t[0], rtol=0, atol=1e-12)

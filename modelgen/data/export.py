@@ -184,6 +184,13 @@ def read_export(path: Path, wanted: list[str], optional: list[str], *, separator
     a value is not a number or the file cannot be read as ``encoding`` text. Columns in
     ``labels`` (an application id column) may hold text (:func:`_label_values`)."""
     try:
+        with open(path, "rb") as fh:
+            bom = fh.read(2)
+        if bom in (b"\xff\xfe", b"\xfe\xff") and not encoding.lower().replace("-", "").startswith("utf16"):
+            # Excel's "Unicode text": a cp1252 or UTF-8 read of it finds no header in
+            # NUL-separated characters and showed them as the "first line"
+            raise DataFileError(f"encoded as UTF-16 (byte-order mark), read as {encoding}: set [file] encoding = "
+                                f"\"utf-16\" in the profile", source=str(path))
         text = path.read_text(encoding=encoding)
     except UnicodeDecodeError as exc:
         raise DataFileError(f"not {encoding} text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}); "
