@@ -181,3 +181,22 @@ def test_an_excel_unicode_text_export_is_read_with_its_encoding_and_named_withou
     app = next(open_profiled(tmp_path / "rig16.toml", path).applications())
     assert app.status == "ok" and np.allclose(app.mu, np.round(mu, 6), rtol=0, atol=1e-12)
     assert np.allclose(app.time - app.time[0], t - t[0], rtol=0, atol=1e-12)
+
+
+def test_a_csv_with_comma_space_separators_is_read_number_for_number(tmp_path):
+    """``time, application, mu, ...`` (numpy.savetxt(delimiter=", "), many loggers): the
+    values with their leading space were read, but the header's names were not found
+    ("missing column 'application'; ... --columns application= application", a mapping no
+    shell passes). A name the header holds only padded with spaces is now taken as it is."""
+    from modelgen.data import open_procedure
+
+    rng = np.random.default_rng(3)
+    mu = np.round(0.4 + 0.01 * rng.standard_normal((2, 150)), 6)
+    rows = ["time, application, mu, temperature, normal_force, velocity"]
+    for app in (1, 2):
+        rows += [f"{k * 0.01:.2f}, {app}, {m:.6f}, 100.5, 150.25, 2.5" for k, m in enumerate(mu[app - 1])]
+    (tmp_path / "savetxt.csv").write_text("\n".join(rows) + "\n")
+    apps = list(open_procedure(tmp_path / "savetxt.csv").applications())
+    assert [(a.id, a.status) for a in apps] == [(1, "ok"), (2, "ok")]
+    for app, m in zip(apps, mu):
+        assert np.array_equal(app.mu, m) and np.all(app.normal_force == 150.25) and np.all(app.velocity == 2.5)

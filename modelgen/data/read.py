@@ -734,6 +734,20 @@ def _width_hint(path: Path, layout: tuple, exc: Exception) -> str:
     return ""
 
 
+def _padded_names(mapping: dict[str, str], header: list[str]) -> dict[str, str]:
+    """The mapping with each column that the header holds only with spaces around it
+    (``time, application, mu``: a ``", "`` separator, as numpy's savetxt and many loggers
+    write it) taken by its name in the file; a name the header holds as given, or that
+    several padded names match, stays as it is (and is named as missing if absent)."""
+    out = dict(mapping)
+    for name, column in mapping.items():
+        if column not in header:
+            padded = [h for h in header if h.strip() == column.strip()]
+            if len(padded) == 1:
+                out[name] = padded[0]
+    return out
+
+
 def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
     import pyarrow as pa
 
@@ -746,6 +760,7 @@ def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
     except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
         hint = _metadata_hint(lines, layout) or _width_hint(path, layout, exc)
         raise DataFileError(f"not a readable CSV file ({_brief(exc)}){hint}", source=str(path)) from None
+    mapping = _padded_names(mapping, header)
     _missing(mapping, header, path)
     if layout[2] is not None:
         _check_units(path, header, layout[2], mapping)
