@@ -200,3 +200,24 @@ def test_a_csv_with_comma_space_separators_is_read_number_for_number(tmp_path):
     assert [(a.id, a.status) for a in apps] == [(1, "ok"), (2, "ok")]
     for app, m in zip(apps, mu):
         assert np.array_equal(app.mu, m) and np.all(app.normal_force == 150.25) and np.all(app.velocity == 2.5)
+
+
+def test_a_channel_that_recorded_nothing_is_named_not_a_phase_of_0_samples(tmp_path, capsys):
+    """A channel empty throughout one application (the thermocouple unplugged) failed it as
+    "too short: loaded phase of 0 sample(s) (of 150 rows)", which names neither the cause nor
+    the column. A phase cut short by missing values at its end says how many rows went."""
+    import json
+
+    rows = ["time,application,mu,temperature,normal_force,velocity"]
+    for app in (1, 2, 3, 4):
+        for k in range(150):
+            mu = "" if app == 2 else "0.4"
+            temperature = "nan" if app == 3 or (app == 4 and k >= 90) else "100"
+            rows.append(f"{app * 100 + k * 0.01:.2f},{app},{mu},{temperature},150,2")
+    (tmp_path / "rig.csv").write_text("\n".join(rows) + "\n")
+    assert main(["data", "info", "--json", str(tmp_path / "rig.csv")]) == 0
+    reasons = [a["reason"] for a in json.loads(capsys.readouterr().out)["applications"]]
+    assert reasons == ["", "no mu value in the loaded phase: all 150 row(s) empty, NaN or inf in that column",
+                       "no temperature value in the loaded phase: all 150 row(s) empty, NaN or inf in that column",
+                       "too short: loaded phase of 90 sample(s) (of 150 rows; 60 row(s) at its ends with a missing "
+                       "value trimmed), need at least 100"]

@@ -151,6 +151,23 @@ def _trim_missing_ends(arrays: dict, start: int, stop: int, absent=()) -> tuple[
     return start + int(good[0]), start + int(good[-1]) + 1
 
 
+def _short_phase(arrays: dict, phase: Phase, m: int, n: int, absent=()) -> str:
+    """The reason of a loaded phase shorter than :data:`MIN_SAMPLES` after its ends with a
+    missing value were trimmed: a signal without a single value in it (a channel that
+    recorded nothing: "loaded phase of 0 sample(s)" hid which one), else the length and
+    what the trimming took."""
+    rows = phase.stop - phase.start
+    empty = [name for name in SIGNALS if name not in absent
+             and not np.isfinite(arrays[name][phase.start:phase.stop]).any()]
+    if empty:
+        names = ", ".join(empty)
+        return (f"no {names} value in the loaded phase: all {rows} row(s) empty, NaN or inf in "
+                f"{'that column' if len(empty) == 1 else 'those columns'}")
+    trimmed = rows - m
+    cut = f"; {trimmed} row(s) at its ends with a missing value trimmed" if trimmed else ""
+    return f"too short: loaded phase of {m} sample(s) (of {n} rows{cut}), need at least {MIN_SAMPLES}"
+
+
 def _offset(prep: Preparation, force: np.ndarray, phase: Phase, opts: ReadOptions) -> None:
     unloaded = np.concatenate([force[:phase.start], force[phase.stop:]])
     prep.force_offset_n = force_offset(unloaded)
@@ -403,8 +420,7 @@ def prepare_application(arrays: dict, first_row: int, options: ReadOptions | Non
         _offset(prep, force, phase, opts)
     m = prep.stop - prep.start
     if m < MIN_SAMPLES:
-        return prep.fail([f"too short: loaded phase of {m} sample(s) (of {n} rows), need at least {MIN_SAMPLES}"],
-                         _rate(sampling_step(time)))
+        return prep.fail([_short_phase(arrays, phase, m, n, prep.absent)], _rate(sampling_step(time)))
     rows = first_row + prep.start + np.arange(m, dtype=np.int64)
     frame = time_frame(time[prep.start:prep.stop], rows, opts.max_gap)
     if isinstance(frame, list):
