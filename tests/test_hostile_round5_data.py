@@ -221,3 +221,25 @@ def test_a_channel_that_recorded_nothing_is_named_not_a_phase_of_0_samples(tmp_p
                        "no temperature value in the loaded phase: all 150 row(s) empty, NaN or inf in that column",
                        "too short: loaded phase of 90 sample(s) (of 150 rows; 60 row(s) at its ends with a missing "
                        "value trimmed), need at least 100"]
+
+
+def test_parquet_ids_stored_as_integer_text_are_read_as_in_csv(tmp_path, capsys):
+    """A pandas frame whose id column is ``str`` (read from text, or built by formatting)
+    writes a Parquet string column. The CSV reader reads integer text ids exactly; the
+    Parquet reader refused the same ids ("column 'application' is not numeric (type
+    large_string)"). Text that is not an integer is still one line naming the row."""
+    import pandas as pd
+
+    from modelgen.data import open_procedure
+
+    k = np.arange(300)
+    frame = pd.DataFrame({"time": k * 0.01, "application": np.where(k < 150, "7", " 12 "),
+                          "mu": 0.4 + 0.0001 * k, "temperature": 100.0, "normal_force": 150.0, "velocity": 2.0})
+    frame.to_parquet(tmp_path / "ids.parquet")
+    apps = list(open_procedure(tmp_path / "ids.parquet").applications())
+    assert [(a.id, a.status, a.mu.size) for a in apps] == [(7, "ok", 150), (12, "ok", 150)]
+    assert np.array_equal(np.concatenate([a.mu for a in apps]), frame.mu.to_numpy())
+    frame.loc[200, "application"] = "A12"
+    frame.to_parquet(tmp_path / "text.parquet")
+    line = _one_line(capsys, ["data", "info", tmp_path / "text.parquet"])
+    assert "text.parquet" in line and "row 201" in line and "'A12'" in line

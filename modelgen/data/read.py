@@ -464,7 +464,10 @@ def _check_parquet_types(pf, mapping: dict[str, str], path: Path) -> None:
         typ = schema.field(col).type
         if pa.types.is_integer(typ) or pa.types.is_floating(typ) or (name == "time" and _is_temporal(typ)):
             continue
-        if pa.types.is_string(typ) or pa.types.is_large_string(typ):
+        text = pa.types.is_string(typ) or pa.types.is_large_string(typ)
+        if name == "application" and text:
+            continue        # integer text ids (a column pandas kept as str), read exactly as in CSV (_ids)
+        if text:
             row0 = 0
             for batch in pf.iter_batches(batch_size=BATCH_ROWS, columns=[col]):
                 _first_text(batch.column(0), path, col, row0)
