@@ -243,3 +243,14 @@ def test_parquet_ids_stored_as_integer_text_are_read_as_in_csv(tmp_path, capsys)
     frame.to_parquet(tmp_path / "text.parquet")
     line = _one_line(capsys, ["data", "info", tmp_path / "text.parquet"])
     assert "text.parquet" in line and "row 201" in line and "'A12'" in line
+
+
+def test_brake_frequency_with_no_sweeps_is_one_line_not_ignored(guarded, capsys, tmp_path):
+    """--brake-frequency places the law's physical time scale on the time-scale sweep and is
+    used nowhere else: with --no-sweeps it was accepted and ignored without a word."""
+    line = _one_line(capsys, ["run", "--out", tmp_path / "out", "--models", "hoffmann_coulomb", "--no-sweeps",
+                              "--brake-frequency", "2000"])
+    assert line == ("modelgen: --brake-frequency takes effect only with --sweeps, which is not given (--no-sweeps "
+                    "leaves out the time-scale sweep the frequency places the law on): add it or leave "
+                    "--brake-frequency out")
+    assert not (tmp_path / "out").exists()

@@ -109,6 +109,8 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     opt.require_companion("scheduler_timeout", "--scheduler", scheduler is not None)
     opt.require_companion("block_length", "--bootstrap-method moving-block or stationary", bootstrap_method != "iid",
                           " (iid resampling has no blocks)")
+    opt.require_companion("brake_frequency", "--sweeps", sweeps,
+                          " (--no-sweeps leaves out the time-scale sweep the frequency places the law on)")
     alpha_levels = opt.parse_alphas(alphas)
     address = opt.scheduler_address(scheduler)
     column_map = parse_column_mapping(columns) or None
