@@ -254,3 +254,16 @@ def test_brake_frequency_with_no_sweeps_is_one_line_not_ignored(guarded, capsys,
                     "leaves out the time-scale sweep the frequency places the law on): add it or leave "
                     "--brake-frequency out")
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("encoding", ["cp1252", "utf-16"])
+def test_a_plain_csv_in_another_encoding_names_the_way_to_read_it_as_it_is(tmp_path, capsys, encoding):
+    """A Latin-1 export (``°C`` in its header) or Excel's UTF-16 text was refused with "save
+    the CSV as UTF-8" only; a reading profile reads it as it is ([file] encoding), and the
+    message now says so."""
+    rows = ["time;application;mu;temperature [°C];normal_force;velocity"]
+    rows += [f"{k * 0.01:.2f};1;0,4;100;150;2".replace(".", ",") for k in range(150)]
+    (tmp_path / "rig.csv").write_text("\r\n".join(rows) + "\r\n", encoding=encoding)
+    line = _one_line(capsys, ["data", "info", tmp_path / "rig.csv"])
+    assert "rig.csv" in line and "save the CSV as UTF-8" in line
+    assert line.endswith("or read it through a reading profile (--profile) with its [file] encoding (docs/data.md)")

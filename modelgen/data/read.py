@@ -239,12 +239,16 @@ def _csv_head(path: Path) -> bytes:
         return fh.read(1 << 16)
 
 
+#: how a CSV file in another encoding is read without converting it
+_PROFILE_ENCODING = ", or read it through a reading profile (--profile) with its [file] encoding (docs/data.md)"
+
+
 def _check_csv_text(path: Path, head: bytes) -> None:
     """A CSV file must be UTF-8 (or ASCII) text: refuse UTF-16/32, NUL bytes, a non-UTF-8
     header (``head``: :func:`_csv_head`)."""
     for bom, name in _TEXT_BOMS:
         if head.startswith(bom):
-            raise DataFileError(f"encoded as {name} (byte-order mark); save the CSV as UTF-8 text",
+            raise DataFileError(f"encoded as {name} (byte-order mark); save the CSV as UTF-8 text{_PROFILE_ENCODING}",
                                 source=str(path))
     if b"\x00" in head:
         raise DataFileError("holds NUL bytes: not a UTF-8 text file (UTF-16 without byte-order mark, "
@@ -256,7 +260,7 @@ def _check_csv_text(path: Path, head: bytes) -> None:
         line.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise DataFileError(f"header is not UTF-8 text (byte 0x{line[exc.start]:02x} at position "
-                            f"{exc.start}); save the CSV as UTF-8", source=str(path)) from None
+                            f"{exc.start}); save the CSV as UTF-8{_PROFILE_ENCODING}", source=str(path)) from None
 
 
 def _check_unique(present: list[str], mapping: dict[str, str], path: Path) -> None:
@@ -549,7 +553,7 @@ def _check_units(path: Path, header: list[str], units: list[str], mapping: dict[
         unit = units[header.index(column)]
         if "\ufffd" in unit:
             raise DataFileError(f"the units row (line 2) is not UTF-8 text (column {column!r}: {unit!r}, e.g. a "
-                                "degree sign in Latin-1); save the CSV as UTF-8", source=str(path))
+                                f"degree sign in Latin-1); save the CSV as UTF-8{_PROFILE_ENCODING}", source=str(path))
         key = re.sub(r"[\[\]()\s]", "", unit).lower()
         if name == "application" and re.fullmatch(r"(nr|no|#|id|n°|num|number)?\.?", key):
             continue                       # a label of the id column ("Nr.", "No."): no unit
