@@ -267,3 +267,18 @@ def test_a_plain_csv_in_another_encoding_names_the_way_to_read_it_as_it_is(tmp_p
     line = _one_line(capsys, ["data", "info", tmp_path / "rig.csv"])
     assert "rig.csv" in line and "save the CSV as UTF-8" in line
     assert line.endswith("or read it through a reading profile (--profile) with its [file] encoding (docs/data.md)")
+
+
+def test_a_profiled_column_named_twice_in_the_header_is_refused_not_the_first_taken(tmp_path, capsys):
+    """Two channels with one name (two thermocouples both 'Reibwert'/'T'): the plain reader
+    refuses such a header, the profile reader took the first column without a word."""
+    (tmp_path / "rig.toml").write_text(PROFILE)
+    path, _, _ = _export(tmp_path / "run_001.txt")
+    lines = path.read_bytes().decode("cp1252").split("\r\n")
+    lines[3] += "\tReibwert"
+    lines[4] += "\t-"
+    lines[5:] = [line + "\t0,9" if line else line for line in lines[5:]]
+    path.write_bytes("\r\n".join(lines).encode("cp1252"))
+    line = _one_line(capsys, ["data", "info", "--profile", tmp_path / "rig.toml", path])
+    assert line.endswith("run_001.txt: column 'Reibwert' appears 2 times in the header at line 4 (columns 3, 4); "
+                         "rename the duplicates in the export")

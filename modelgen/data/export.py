@@ -205,6 +205,12 @@ def read_export(path: Path, wanted: list[str], optional: list[str], *, separator
                             f"(first line: {head[:80]!r})", source=str(path))
     header = _split(lines[first], sep)
     columns = [c for c in wanted + [o for o in optional if o in header]]
+    for c in dict.fromkeys(columns):
+        places = [k + 1 for k, h in enumerate(header) if h == c]
+        if len(places) > 1:   # header.index would take the first without a word (two thermocouples named alike)
+            raise DataFileError(f"column {c!r} appears {len(places)} times in the header at line {first + 1} "
+                                f"(columns {', '.join(map(str, places))}); rename the duplicates in the export",
+                                source=str(path))
     index = {c: header.index(c) for c in columns}
     blocks, file_lines = [], [(k + 1, lines[k]) for k in range(first) if lines[k].strip()]
     file_meta = metadata_of(file_lines)
