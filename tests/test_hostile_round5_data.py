@@ -282,3 +282,13 @@ def test_a_profiled_column_named_twice_in_the_header_is_refused_not_the_first_ta
     line = _one_line(capsys, ["data", "info", "--profile", tmp_path / "rig.toml", path])
     assert line.endswith("run_001.txt: column 'Reibwert' appears 2 times in the header at line 4 (columns 3, 4); "
                          "rename the duplicates in the export")
+
+
+@pytest.mark.parametrize("stamp", ["10:00:{:06.3f}", "01.05.2024 10:00:{:06.3f}"])
+def test_a_clock_time_column_says_which_time_formats_are_read(tmp_path, capsys, stamp):
+    rows = ["time,application,mu,temperature,normal_force,velocity"]
+    rows += [f"{stamp.format(k * 0.01)},1,0.4,100,150,2" for k in range(150)]
+    (tmp_path / "rig.csv").write_text("\n".join(rows) + "\n")
+    line = _one_line(capsys, ["data", "info", tmp_path / "rig.csv"])
+    assert f"column 'time' is not numeric: row 1 holds '{stamp.format(0)}' (a clock time: a time column is read " \
+           "as seconds or as ISO 8601 date and time stamps, 2024-05-01 10:00:01.5)" in line

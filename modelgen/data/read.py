@@ -330,6 +330,10 @@ def _near_column(column: str, present: list[str]) -> str | None:
 _NUMBER_DECIMAL_COMMA = _NUMBER.replace(r"\d+\.?\d*", r"\d+,?\d*").replace(r"\.\d+", r",\d+")
 
 
+#: a time of day or a date in a local format (``10:00:01.500``, ``01.05.2024 10:00:01,5``)
+_CLOCK = re.compile(r"^\s*\"?(\d{1,2}[./]\d{1,2}[./]\d{2,4}\s+)?\d{1,2}:\d{2}(:\d{2}([.,]\d+)?)?\"?\s*$")
+
+
 def _first_text(values, path: Path, col: str, row0: int = 0, decimal: str = ".") -> None:
     """Raise naming the first non-numeric value of a string column (pyarrow array); with
     ``decimal`` ``","`` a number is written with a decimal comma (``1.234,5`` and ``0.41``
@@ -345,6 +349,9 @@ def _first_text(values, path: Path, col: str, row0: int = 0, decimal: str = ".")
         shown = repr(text if len(text) <= 40 else text[:40] + "...")
         hint = (" (the file is read with a decimal comma, as its first data line; a decimal point or a "
                 "thousands separator is not a number then)" if decimal == "," else "")
+        if _CLOCK.match(text):
+            hint = (" (a clock time: a time column is read as seconds or as ISO 8601 date and time stamps, "
+                    "2024-05-01 10:00:01.5)")
         raise DataFileError(f"column {col!r} is not numeric: row {row0 + k + 1} holds {shown}{hint}",
                             source=str(path))
 
