@@ -276,7 +276,7 @@ def _block(lines, i, header, index, sep, decimal, units_row, path, clock=None, l
                                     f"{fields[probe][:40]!r}; a reading profile reads time as a number in its "
                                     f"unit (s, ms, ...) or as ISO 8601 stamps (2024-05-01 10:00:01.5)",
                                     source=str(path))
-            _require_end_of_data(lines, i, header, width, sep, decimal, probe, header_line, path)
+            _require_end_of_data(lines, i, header, index, sep, decimal, header_line, path)
             break
         rows.append(fields)
         numbers.append(i + 1)
@@ -290,17 +290,32 @@ def _block(lines, i, header, index, sep, decimal, units_row, path, clock=None, l
     return Block(header, values, np.array(numbers, dtype=np.int64), units, {}, header_line), i
 
 
-def _require_end_of_data(lines, i, header, width, sep, decimal, probe, header_line, path) -> None:
+def _numeric_row(fields: list[str], index: dict, decimal: str) -> bool:
+    """Every field the profile reads is a number (or empty): a data row beyond doubt (a
+    metadata line such as ``12 May 2022`` starts with a number too)."""
+    if max(index.values()) >= len(fields):
+        return False
+    for k in index.values():
+        try:
+            _number(fields[k], decimal)
+        except ValueError:
+            if not ISO_STAMP.match(fields[k]):
+                return False
+    return True
+
+
+def _require_end_of_data(lines, i, header, index, sep, decimal, header_line, path) -> None:
     """Line ``i`` is not a data row and would end the block: refuse when data rows follow it
     before the next header (a row with a field missing, a logger's ``Pause`` line in the
     middle of the data). Ending the block there would move every later row into the
     metadata and analyse the application on its first part alone, without a word."""
+    width = max(index.values()) + 1
     following = 0
     for line in lines[i + 1:]:
         if not line.strip():
             continue
         fields = _split(line, sep)
-        if fields == header or not _is_data(fields, width, decimal, probe):
+        if fields == header or not _numeric_row(fields, index, decimal):
             break
         following += 1
     if following:
