@@ -352,11 +352,18 @@ def test_data_info_strict(unusable, capsys):
 @pytest.mark.parametrize("command", [["run", "--quiet"], ["fit", "--model", "hoffmann_ostermeyer"],
                                      ["fit", "--model", "hoffmann_coulomb"]])
 def test_run_and_fit_stop_with_one_line(unusable, tmp_path, capsys, command):
+    """run stops before any output; fit writes parameters.csv with every reason first
+    (docs/data.md), and its line names the model and that file."""
     out = tmp_path / "out"
     assert main([command[0], "--data", str(unusable), "--out", str(out), *command[1:]]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == [f"modelgen: {unusable}: {EXPECTED}"]
-    assert not out.exists() or not any(out.iterdir())
+    if command[0] == "run":
+        assert err == [f"modelgen: {unusable}: {EXPECTED}"]
+        assert not out.exists() or not any(out.iterdir())
+    else:
+        assert err == [f"modelgen: {unusable}: {command[2]}: {EXPECTED}; per application in {out}/parameters.csv"]
+        rows = (out / "parameters.csv").read_text().splitlines()
+        assert len(rows) == 5 and all(",failed," in r for r in rows[1:])
 
 
 def test_scaling_paths_raise_the_same_line(unusable):

@@ -152,7 +152,6 @@ def _fit(source, column_map, reading, model_obj, jobs, options, discover, discov
     require_columns(prepared)
     procedure = (source if not isinstance(source, str | type(None)) else
                  open_procedure(source if source else default_procedure(), columns=column_map, options=reading))
-    procedure.require_usable()
     from ..runtime.executor import AUTO_MIN_APPLICATIONS, auto_executor, make_executor, usable_cpus
 
     if jobs is None:
