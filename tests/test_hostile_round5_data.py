@@ -292,3 +292,22 @@ def test_a_clock_time_column_says_which_time_formats_are_read(tmp_path, capsys, 
     line = _one_line(capsys, ["data", "info", tmp_path / "rig.csv"])
     assert f"column 'time' is not numeric: row 1 holds '{stamp.format(0)}' (a clock time: a time column is read " \
            "as seconds or as ISO 8601 date and time stamps, 2024-05-01 10:00:01.5)" in line
+
+
+def test_a_cof_column_in_percent_fails_saying_so(tmp_path, capsys):
+    """A COF exported in percent (40 for 0.4) failed every application "mu outside [0, 2]" and
+    the whole file "no usable application (reasons: mu outside [N, N] ×2)": true, but not
+    the cause. A COF whose median lies in (2, 200] now says that it looks like percent."""
+    rows = ["time,application,mu,temperature,normal_force,velocity"]
+    rows += [f"{app * 100 + k * 0.01:.2f},{app},{40 + 0.01 * k:.2f},100,150,2" for app in (1, 2) for k in range(150)]
+    (tmp_path / "pct.csv").write_text("\n".join(rows) + "\n")
+    line = _one_line(capsys, ["fit", "--data", tmp_path / "pct.csv", "--model", "hoffmann_coulomb",
+                              "--out", tmp_path / "fit"])
+    assert "no usable application out of 2 (reasons: " in line and "the column looks like a COF in percent ×2" in line
+    import pandas as pd
+
+    reasons = pd.read_csv(tmp_path / "fit" / "parameters.csv").reason.tolist()
+    assert len(reasons) == 2 and all(
+        r.startswith("mu outside [0, 2]: 40 at row ") and "; the column looks like a COF in percent (median 40.7" in r
+        and r.endswith("the mu column is the coefficient itself, divide it by 100 or read the file through a "
+                       "reading profile with scale = 0.01") for r in reasons), reasons

@@ -273,7 +273,21 @@ def _excursions(name: str, values: np.ndarray, rows, time, opts: ReadOptions):
         return bad, None
     k = int(starts[long[0]])
     return bad, (f"{label}: {values[k]:.6g} at {where(rows, time, k)} ({int(lengths[long].max())} consecutive "
-                 f"sample(s), more than {opts.max_excursion}; {int(bad.sum())} sample(s) in total)")
+                 f"sample(s), more than {opts.max_excursion}; {int(bad.sum())} sample(s) in total)"
+                 f"{_percent_hint(name, values)}")
+
+
+def _percent_hint(name: str, values: np.ndarray) -> str:
+    """For a COF column whose median lies in (2, 200]: it is likely in percent (a coefficient
+    of 0.4 written 40), which the failure says, with the way to read it."""
+    if name != "mu":
+        return ""
+    finite = values[np.isfinite(values)]
+    if not finite.size or not 2.0 < float(np.median(finite)) <= 200.0:
+        return ""
+    return ("; the column looks like a COF in percent (median "
+            f"{float(np.median(finite)):.4g}): the mu column is the coefficient itself, divide it by 100 or read "
+            "the file through a reading profile with scale = 0.01")
 
 
 def _missing_values(prep: Preparation, analysed: dict, rows, opts: ReadOptions) -> list[str]:
