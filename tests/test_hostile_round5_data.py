@@ -311,3 +311,21 @@ def test_a_cof_column_in_percent_fails_saying_so(tmp_path, capsys):
         r.startswith("mu outside [0, 2]: 40 at row ") and "; the column looks like a COF in percent (median 40.7" in r
         and r.endswith("the mu column is the coefficient itself, divide it by 100 or read the file through a "
                        "reading profile with scale = 0.01") for r in reasons), reasons
+
+
+def test_a_decimal_comma_file_whose_first_row_holds_integers_only_is_read(tmp_path):
+    """A rig's first row before contact may hold integers only (``0;1;0;25;0;0``). The decimal
+    was judged on that line alone: the file was read with a decimal point and refused at its
+    second row ("column 'time' is not numeric: row 2 holds '0,01'"). The first data line with
+    a decimal mark decides now."""
+    from modelgen.data import open_procedure
+
+    mu = np.round(0.4 + 0.001 * np.arange(150) % 0.01, 4)
+    rows = ["time;application;mu;temperature;normal_force;velocity", "s;-;-;°C;N;m/s", "0;1;0;25;0;0"]
+    rows += [f"{(k + 1) * 0.01:.2f};1;{m:.4f};100,5;150;2,5".replace(".", ",") for k, m in enumerate(mu)]
+    (tmp_path / "rig.csv").write_text("\r\n".join(rows) + "\r\n")
+    proc = open_procedure(tmp_path / "rig.csv")
+    assert proc.info()["csv_dialect"]["decimal_point"] == ","
+    app = next(proc.applications())
+    assert app.status == "ok" and np.array_equal(app.mu, mu)
+    assert np.all(app.temperature == 100.5) and np.all(app.velocity == 2.5)

@@ -347,8 +347,8 @@ def _first_text(values, path: Path, col: str, row0: int = 0, decimal: str = ".")
         k = int(bad[0])
         text = values[k].as_py()
         shown = repr(text if len(text) <= 40 else text[:40] + "...")
-        hint = (" (the file is read with a decimal comma, as its first data line; a decimal point or a "
-                "thousands separator is not a number then)" if decimal == "," else "")
+        hint = (" (the file is read with a decimal comma, as its first data line with a decimal mark; a decimal "
+                "point or a thousands separator is not a number then)" if decimal == "," else "")
         if _CLOCK.match(text):
             hint = (" (a clock time: a time column is read as seconds or as ISO 8601 date and time stamps, "
                     "2024-05-01 10:00:01.5)")
@@ -519,6 +519,8 @@ def _parquet_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
         raise DataFileError(f"cannot read Parquet data ({_brief(exc)})", source=str(path)) from None
 
 
+#: data lines of the file's head searched for the first one with a decimal mark (point or comma)
+DECIMAL_PROBE_LINES = 200
 #: field separators a CSV header is tried with (the one giving the most fields wins; ties: comma)
 CSV_DELIMITERS = (",", ";", "\t")
 _DECIMAL_COMMA = re.compile(r"^\s*\"?[-+]?\d+,\d+(?:[eE][-+]?\d+)?\"?\s*$")
@@ -616,12 +618,17 @@ def _csv_layout(lines: list[str]) -> tuple[str, str, list[str] | None]:
     data = [line for line in lines[1:] if line.strip()]
     first = data[0] if data else ""
     if first and not any(_NUMERIC_FIELD.match(f) for f in first.split(delimiter) if f.strip() and f.strip() != "1"):
-        first = data[1] if len(data) > 1 else ""          # a units row: judge the decimal by the data
-    if delimiter != "," and first:
-        fields = first.split(delimiter)
+        data = data[1:]                                   # a units row: judge the decimal by the data
+    # the first data line with a decimal mark decides: a rig's first row before contact may
+    # hold integers only (0;1;0;25;0;0), and a decimal comma file was then read with points
+    for line in data[:DECIMAL_PROBE_LINES] if delimiter != "," else ():
+        fields = line.split(delimiter)
         points = [f for f in fields if _DECIMAL_POINT.search(f) and not _THOUSANDS_COMMA.match(f)]
-        if any(_DECIMAL_COMMA.match(f) or _THOUSANDS_COMMA.match(f) for f in fields) and not points:
+        if points:
+            break
+        if any(_DECIMAL_COMMA.match(f) or _THOUSANDS_COMMA.match(f) for f in fields):
             decimal = ","
+            break
     return delimiter, decimal, _units_row(lines, delimiter)
 
 
