@@ -113,8 +113,18 @@ def command(data, profile, model, out, columns, jobs, refine, strategy, discover
                f"({counts['ok']} ok, {counts['non-identifiable']} non-identifiable, "
                f"{counts['inadmissible']} inadmissible, {counts['failed']} failed)"
                f" -> {target}")
+    _echo_time_unit_notes(procedure)
     if found is not None:
         _report_discovery(found, out_dir)
+
+
+def _echo_time_unit_notes(procedure) -> None:
+    """The reader's time-unit notes (:func:`.reading.time_unit_lines`) on the console."""
+    from .reading import time_unit_lines
+
+    preparation = getattr(procedure, "preparation", None)
+    for line in time_unit_lines(preparation().get("notes", {}) if callable(preparation) else {}):
+        click.echo(line)
 
 
 #: applications per task of the fit (the unit of its progress)
@@ -142,7 +152,6 @@ def _fit(source, column_map, reading, model_obj, jobs, options, discover, discov
     require_columns(prepared)
     procedure = (source if not isinstance(source, str | type(None)) else
                  open_procedure(source if source else default_procedure(), columns=column_map, options=reading))
-    procedure.require_usable()
     from ..runtime.executor import AUTO_MIN_APPLICATIONS, auto_executor, make_executor, usable_cpus
 
     if jobs is None:

@@ -109,6 +109,8 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     opt.require_companion("scheduler_timeout", "--scheduler", scheduler is not None)
     opt.require_companion("block_length", "--bootstrap-method moving-block or stationary", bootstrap_method != "iid",
                           " (iid resampling has no blocks)")
+    opt.require_companion("brake_frequency", "--sweeps", sweeps,
+                          " (--no-sweeps leaves out the time-scale sweep the frequency places the law on)")
     alpha_levels = opt.parse_alphas(alphas)
     address = opt.scheduler_address(scheduler)
     column_map = parse_column_mapping(columns) or None
@@ -221,6 +223,10 @@ def _echo_results(summary: dict, out_dir, seconds: float) -> None:
             click.echo(f"{name}: {fit['sentence']}")
         if (r.get("marginal") or {}).get("sentence"):
             click.echo(f"{name}: {r['marginal']['sentence']}")
+    from .reading import time_unit_lines
+
+    for line in time_unit_lines(summary["data"].get("info", {}).get("preparation", {}).get("notes")):
+        click.echo(line)
     if summary["data"].get("synthetic"):
         click.echo("data: the built-in synthetic procedure (demonstration numbers, not a measurement; "
                    "give yours with --data)")

@@ -167,12 +167,30 @@ def _column_values(rows: list[list[str]], index: int, decimal: str, name: str, l
         raise
 
 
+def _label_values(rows: list[list[str]], index: int, decimal: str) -> np.ndarray:
+    """A label column (an application id column): float64 when every value is a number (or
+    empty), else the texts themselves (object array, stripped; ``T-01``, ``Probe 3``)."""
+    texts = [r[index].strip().strip('"') for r in rows]
+    try:
+        return np.array([_number(t, decimal) for t in texts], dtype=np.float64)
+    except ValueError:
+        return np.array(texts, dtype=object)
+
+
 def read_export(path: Path, wanted: list[str], optional: list[str], *, separator: str | None, decimal: str,
-                units_row: bool, encoding: str) -> Export:
+                units_row: bool, encoding: str, labels: tuple = ()) -> Export:
     """Parse an export: every block whose header holds all ``wanted`` columns (and those of
     ``optional`` it has). Raises DataFileError naming the file when no header is found,
-    a value is not a number or the file cannot be read as ``encoding`` text."""
+    a value is not a number or the file cannot be read as ``encoding`` text. Columns in
+    ``labels`` (an application id column) may hold text (:func:`_label_values`)."""
     try:
+        with open(path, "rb") as fh:
+            bom = fh.read(2)
+        if bom in (b"\xff\xfe", b"\xfe\xff") and not encoding.lower().replace("-", "").startswith("utf16"):
+            # Excel's "Unicode text": a cp1252 or UTF-8 read of it finds no header in
+            # NUL-separated characters and showed them as the "first line"
+            raise DataFileError(f"encoded as UTF-16 (byte-order mark), read as {encoding}: set [file] encoding = "
+                                f"\"utf-16\" in the profile", source=str(path))
         text = path.read_text(encoding=encoding)
     except UnicodeDecodeError as exc:
         raise DataFileError(f"not {encoding} text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}); "
@@ -187,6 +205,12 @@ def read_export(path: Path, wanted: list[str], optional: list[str], *, separator
                             f"(first line: {head[:80]!r})", source=str(path))
     header = _split(lines[first], sep)
     columns = [c for c in wanted + [o for o in optional if o in header]]
+    for c in dict.fromkeys(columns):
+        places = [k + 1 for k, h in enumerate(header) if h == c]
+        if len(places) > 1:   # header.index would take the first without a word (two thermocouples named alike)
+            raise DataFileError(f"column {c!r} appears {len(places)} times in the header at line {first + 1} "
+                                f"(columns {', '.join(map(str, places))}); rename the duplicates in the export",
+                                source=str(path))
     index = {c: header.index(c) for c in columns}
     blocks, file_lines = [], [(k + 1, lines[k]) for k in range(first) if lines[k].strip()]
     file_meta = metadata_of(file_lines)
@@ -199,7 +223,7 @@ def read_export(path: Path, wanted: list[str], optional: list[str], *, separator
             pending.append((i + 1, lines[i]))
             i += 1
             continue
-        block, i = _block(lines, i, header, index, sep, decimal, units_row, path, clock)
+        block, i = _block(lines, i, header, index, sep, decimal, units_row, path, clock, labels)
         block.metadata = metadata_of(pending)
         block.n_metadata_lines = sum(1 for _, text in pending if text.strip())
         pending = []
@@ -226,7 +250,7 @@ def _first_block_metadata(blocks: list, file_lines: list, file_meta: dict) -> No
         file_meta.update(metadata_of(file_lines[:-n]))
 
 
-def _block(lines, i, header, index, sep, decimal, units_row, path, clock=None):
+def _block(lines, i, header, index, sep, decimal, units_row, path, clock=None, labels=()):
     """Read the block whose header is line ``i``; returns (Block, index of the next line)."""
     header_line = i + 1
     i += 1
@@ -252,6 +276,7 @@ def _block(lines, i, header, index, sep, decimal, units_row, path, clock=None):
                                     f"{fields[probe][:40]!r}; a reading profile reads time as a number in its "
                                     f"unit (s, ms, ...) or as ISO 8601 stamps (2024-05-01 10:00:01.5)",
                                     source=str(path))
+            _require_end_of_data(lines, i, header, index, sep, decimal, header_line, path)
             break
         rows.append(fields)
         numbers.append(i + 1)
@@ -260,5 +285,46 @@ def _block(lines, i, header, index, sep, decimal, units_row, path, clock=None):
     time_column = next(iter(index))
     stamped = bool(rows) and bool(ISO_STAMP.match(rows[0][index[time_column]]))
     values = {c: (_stamp_values(rows, k, c, numbers, path, clock) if stamped and c == time_column
+                  else _label_values(rows, k, decimal) if c in labels
                   else _column_values(rows, k, decimal, c, numbers, path)) for c, k in index.items()}
     return Block(header, values, np.array(numbers, dtype=np.int64), units, {}, header_line), i
+
+
+def _numeric_row(fields: list[str], index: dict, decimal: str) -> bool:
+    """Every field the profile reads is a number (or empty): a data row beyond doubt (a
+    metadata line such as ``12 May 2022`` starts with a number too)."""
+    if max(index.values()) >= len(fields):
+        return False
+    for k in index.values():
+        try:
+            _number(fields[k], decimal)
+        except ValueError:
+            if not ISO_STAMP.match(fields[k]):
+                return False
+    return True
+
+
+def _require_end_of_data(lines, i, header, index, sep, decimal, header_line, path) -> None:
+    """Line ``i`` is not a data row and would end the block: refuse when data rows follow it
+    before the next header (a row with a field missing, a logger's ``Pause`` line in the
+    middle of the data). Ending the block there would move every later row into the
+    metadata and analyse the application on its first part alone, without a word."""
+    width = max(index.values()) + 1
+    following = 0
+    for line in lines[i + 1:]:
+        if not line.strip():
+            continue
+        fields = _split(line, sep)
+        if fields == header or not _numeric_row(fields, index, decimal):
+            break
+        following += 1
+    if following:
+        text = lines[i].strip()
+        shown = repr(text if len(text) <= 40 else text[:40] + "...")
+        fields = _split(lines[i], sep)
+        shape = (f"{len(fields)} field(s) where the header at line {header_line} has {len(header)}"
+                 if len(fields) < width else "its first column is not a number")
+        raise DataFileError(f"line {i + 1} holds {shown}, not a data row ({shape}), but {following} data row(s) "
+                            f"follow it: the data of the block under line {header_line} would end there and the "
+                            f"rows after it would be lost; remove the line or complete its fields", source=str(path))
+

@@ -239,12 +239,16 @@ def _csv_head(path: Path) -> bytes:
         return fh.read(1 << 16)
 
 
+#: how a CSV file in another encoding is read without converting it
+_PROFILE_ENCODING = ", or read it through a reading profile (--profile) with its [file] encoding (docs/data.md)"
+
+
 def _check_csv_text(path: Path, head: bytes) -> None:
     """A CSV file must be UTF-8 (or ASCII) text: refuse UTF-16/32, NUL bytes, a non-UTF-8
     header (``head``: :func:`_csv_head`)."""
     for bom, name in _TEXT_BOMS:
         if head.startswith(bom):
-            raise DataFileError(f"encoded as {name} (byte-order mark); save the CSV as UTF-8 text",
+            raise DataFileError(f"encoded as {name} (byte-order mark); save the CSV as UTF-8 text{_PROFILE_ENCODING}",
                                 source=str(path))
     if b"\x00" in head:
         raise DataFileError("holds NUL bytes: not a UTF-8 text file (UTF-16 without byte-order mark, "
@@ -256,7 +260,7 @@ def _check_csv_text(path: Path, head: bytes) -> None:
         line.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise DataFileError(f"header is not UTF-8 text (byte 0x{line[exc.start]:02x} at position "
-                            f"{exc.start}); save the CSV as UTF-8", source=str(path)) from None
+                            f"{exc.start}); save the CSV as UTF-8{_PROFILE_ENCODING}", source=str(path)) from None
 
 
 def _check_unique(present: list[str], mapping: dict[str, str], path: Path) -> None:
@@ -326,6 +330,10 @@ def _near_column(column: str, present: list[str]) -> str | None:
 _NUMBER_DECIMAL_COMMA = _NUMBER.replace(r"\d+\.?\d*", r"\d+,?\d*").replace(r"\.\d+", r",\d+")
 
 
+#: a time of day or a date in a local format (``10:00:01.500``, ``01.05.2024 10:00:01,5``)
+_CLOCK = re.compile(r"^\s*\"?(\d{1,2}[./]\d{1,2}[./]\d{2,4}\s+)?\d{1,2}:\d{2}(:\d{2}([.,]\d+)?)?\"?\s*$")
+
+
 def _first_text(values, path: Path, col: str, row0: int = 0, decimal: str = ".") -> None:
     """Raise naming the first non-numeric value of a string column (pyarrow array); with
     ``decimal`` ``","`` a number is written with a decimal comma (``1.234,5`` and ``0.41``
@@ -339,8 +347,11 @@ def _first_text(values, path: Path, col: str, row0: int = 0, decimal: str = ".")
         k = int(bad[0])
         text = values[k].as_py()
         shown = repr(text if len(text) <= 40 else text[:40] + "...")
-        hint = (" (the file is read with a decimal comma, as its first data line; a decimal point or a "
-                "thousands separator is not a number then)" if decimal == "," else "")
+        hint = (" (the file is read with a decimal comma, as its first data line with a decimal mark; a decimal "
+                "point or a thousands separator is not a number then)" if decimal == "," else "")
+        if _CLOCK.match(text):
+            hint = (" (a clock time: a time column is read as seconds or as ISO 8601 date and time stamps, "
+                    "2024-05-01 10:00:01.5)")
         raise DataFileError(f"column {col!r} is not numeric: row {row0 + k + 1} holds {shown}{hint}",
                             source=str(path))
 
@@ -464,7 +475,10 @@ def _check_parquet_types(pf, mapping: dict[str, str], path: Path) -> None:
         typ = schema.field(col).type
         if pa.types.is_integer(typ) or pa.types.is_floating(typ) or (name == "time" and _is_temporal(typ)):
             continue
-        if pa.types.is_string(typ) or pa.types.is_large_string(typ):
+        text = pa.types.is_string(typ) or pa.types.is_large_string(typ)
+        if name == "application" and text:
+            continue        # integer text ids (a column pandas kept as str), read exactly as in CSV (_ids)
+        if text:
             row0 = 0
             for batch in pf.iter_batches(batch_size=BATCH_ROWS, columns=[col]):
                 _first_text(batch.column(0), path, col, row0)
@@ -505,6 +519,8 @@ def _parquet_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
         raise DataFileError(f"cannot read Parquet data ({_brief(exc)})", source=str(path)) from None
 
 
+#: data lines of the file's head searched for the first one with a decimal mark (point or comma)
+DECIMAL_PROBE_LINES = 200
 #: field separators a CSV header is tried with (the one giving the most fields wins; ties: comma)
 CSV_DELIMITERS = (",", ";", "\t")
 _DECIMAL_COMMA = re.compile(r"^\s*\"?[-+]?\d+,\d+(?:[eE][-+]?\d+)?\"?\s*$")
@@ -546,7 +562,7 @@ def _check_units(path: Path, header: list[str], units: list[str], mapping: dict[
         unit = units[header.index(column)]
         if "\ufffd" in unit:
             raise DataFileError(f"the units row (line 2) is not UTF-8 text (column {column!r}: {unit!r}, e.g. a "
-                                "degree sign in Latin-1); save the CSV as UTF-8", source=str(path))
+                                f"degree sign in Latin-1); save the CSV as UTF-8{_PROFILE_ENCODING}", source=str(path))
         key = re.sub(r"[\[\]()\s]", "", unit).lower()
         if name == "application" and re.fullmatch(r"(nr|no|#|id|n°|num|number)?\.?", key):
             continue                       # a label of the id column ("Nr.", "No."): no unit
@@ -602,12 +618,17 @@ def _csv_layout(lines: list[str]) -> tuple[str, str, list[str] | None]:
     data = [line for line in lines[1:] if line.strip()]
     first = data[0] if data else ""
     if first and not any(_NUMERIC_FIELD.match(f) for f in first.split(delimiter) if f.strip() and f.strip() != "1"):
-        first = data[1] if len(data) > 1 else ""          # a units row: judge the decimal by the data
-    if delimiter != "," and first:
-        fields = first.split(delimiter)
+        data = data[1:]                                   # a units row: judge the decimal by the data
+    # the first data line with a decimal mark decides: a rig's first row before contact may
+    # hold integers only (0;1;0;25;0;0), and a decimal comma file was then read with points
+    for line in data[:DECIMAL_PROBE_LINES] if delimiter != "," else ():
+        fields = line.split(delimiter)
         points = [f for f in fields if _DECIMAL_POINT.search(f) and not _THOUSANDS_COMMA.match(f)]
-        if any(_DECIMAL_COMMA.match(f) or _THOUSANDS_COMMA.match(f) for f in fields) and not points:
+        if points:
+            break
+        if any(_DECIMAL_COMMA.match(f) or _THOUSANDS_COMMA.match(f) for f in fields):
             decimal = ","
+            break
     return delimiter, decimal, _units_row(lines, delimiter)
 
 
@@ -708,6 +729,46 @@ def _metadata_hint(lines: list[str], layout: tuple) -> str:
     return ""
 
 
+def _width_hint(path: Path, layout: tuple, exc: Exception) -> str:
+    """For pyarrow's ``Expected N columns, got M: <row text>`` (which names no line): the
+    first line whose number of fields differs from the header's, found by reading the file
+    again with the csv module (the error path only); "" when there is none."""
+    if not re.search(r"Expected \d+ columns, got \d+", str(exc)):
+        return ""
+    import csv
+
+    try:
+        with open(path, newline="", encoding="utf-8-sig", errors="replace") as fh:
+            rows = csv.reader(fh, delimiter=layout[0])
+            width = None
+            for row in rows:
+                if width is None and row and _SEP_LINE.match(layout[0].join(row)):
+                    continue
+                if not row or not any(f.strip() for f in row):
+                    continue
+                if width is None:
+                    width = len(row)
+                elif len(row) != width:
+                    return f"; line {rows.line_num} has {len(row)} field(s), the header {width}"
+    except (OSError, csv.Error):
+        return ""
+    return ""
+
+
+def _padded_names(mapping: dict[str, str], header: list[str]) -> dict[str, str]:
+    """The mapping with each column that the header holds only with spaces around it
+    (``time, application, mu``: a ``", "`` separator, as numpy's savetxt and many loggers
+    write it) taken by its name in the file; a name the header holds as given, or that
+    several padded names match, stays as it is (and is named as missing if absent)."""
+    out = dict(mapping)
+    for name, column in mapping.items():
+        if column not in header:
+            padded = [h for h in header if h.strip() == column.strip()]
+            if len(padded) == 1:
+                out[name] = padded[0]
+    return out
+
+
 def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
     import pyarrow as pa
 
@@ -718,8 +779,9 @@ def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
     try:
         header = _csv_reader(path, layout, None, None).schema.names
     except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
-        raise DataFileError(f"not a readable CSV file ({_brief(exc)}){_metadata_hint(lines, layout)}",
-                            source=str(path)) from None
+        hint = _metadata_hint(lines, layout) or _width_hint(path, layout, exc)
+        raise DataFileError(f"not a readable CSV file ({_brief(exc)}){hint}", source=str(path)) from None
+    mapping = _padded_names(mapping, header)
     _missing(mapping, header, path)
     if layout[2] is not None:
         _check_units(path, header, layout[2], mapping)
@@ -747,11 +809,11 @@ def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
                                 f"({_brief(exc)})", source=str(path)) from None
         if "conversion error" in str(exc):
             raise _csv_text_error(path, layout, cols, exc) from None
-        raise DataFileError(f"not a readable CSV file ({_brief(exc)}){_metadata_hint(lines, layout)}",
-                            source=str(path)) from None
+        hint = _metadata_hint(lines, layout) or _width_hint(path, layout, exc)
+        raise DataFileError(f"not a readable CSV file ({_brief(exc)}){hint}", source=str(path)) from None
     except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
-        raise DataFileError(f"not a readable CSV file ({_brief(exc)}){_metadata_hint(lines, layout)}",
-                            source=str(path)) from None
+        hint = _metadata_hint(lines, layout) or _width_hint(path, layout, exc)
+        raise DataFileError(f"not a readable CSV file ({_brief(exc)}){hint}", source=str(path)) from None
     if n_rows == 0:
         raise DataFileError("no data rows", source=str(path))
 

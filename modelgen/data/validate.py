@@ -151,6 +151,23 @@ def _trim_missing_ends(arrays: dict, start: int, stop: int, absent=()) -> tuple[
     return start + int(good[0]), start + int(good[-1]) + 1
 
 
+def _short_phase(arrays: dict, phase: Phase, m: int, n: int, absent=()) -> str:
+    """The reason of a loaded phase shorter than :data:`MIN_SAMPLES` after its ends with a
+    missing value were trimmed: a signal without a single value in it (a channel that
+    recorded nothing: "loaded phase of 0 sample(s)" hid which one), else the length and
+    what the trimming took."""
+    rows = phase.stop - phase.start
+    empty = [name for name in SIGNALS if name not in absent
+             and not np.isfinite(arrays[name][phase.start:phase.stop]).any()]
+    if empty:
+        names = ", ".join(empty)
+        return (f"no {names} value in the loaded phase: all {rows} row(s) empty, NaN or inf in "
+                f"{'that column' if len(empty) == 1 else 'those columns'}")
+    trimmed = rows - m
+    cut = f"; {trimmed} row(s) at its ends with a missing value trimmed" if trimmed else ""
+    return f"too short: loaded phase of {m} sample(s) (of {n} rows{cut}), need at least {MIN_SAMPLES}"
+
+
 def _offset(prep: Preparation, force: np.ndarray, phase: Phase, opts: ReadOptions) -> None:
     unloaded = np.concatenate([force[:phase.start], force[phase.stop:]])
     prep.force_offset_n = force_offset(unloaded)
@@ -256,7 +273,21 @@ def _excursions(name: str, values: np.ndarray, rows, time, opts: ReadOptions):
         return bad, None
     k = int(starts[long[0]])
     return bad, (f"{label}: {values[k]:.6g} at {where(rows, time, k)} ({int(lengths[long].max())} consecutive "
-                 f"sample(s), more than {opts.max_excursion}; {int(bad.sum())} sample(s) in total)")
+                 f"sample(s), more than {opts.max_excursion}; {int(bad.sum())} sample(s) in total)"
+                 f"{_percent_hint(name, values)}")
+
+
+def _percent_hint(name: str, values: np.ndarray) -> str:
+    """For a COF column whose median lies in (2, 200]: it is likely in percent (a coefficient
+    of 0.4 written 40), which the failure says, with the way to read it."""
+    if name != "mu":
+        return ""
+    finite = values[np.isfinite(values)]
+    if not finite.size or not 2.0 < float(np.median(finite)) <= 200.0:
+        return ""
+    return ("; the column looks like a COF in percent (median "
+            f"{float(np.median(finite)):.4g}): the mu column is the coefficient itself, divide it by 100 or read "
+            "the file through a reading profile with scale = 0.01")
 
 
 def _missing_values(prep: Preparation, analysed: dict, rows, opts: ReadOptions) -> list[str]:
@@ -347,6 +378,21 @@ VELOCITY_SIGN_NOTE = ("velocity negative (a sliding direction): analysed as the 
                       "as the column is defined")
 
 
+#: a sampling step from which on the reader says that the time column is read in seconds
+SLOW_STEP_S = 1.0
+#: how that note starts (``modelgen fit`` prints it)
+SLOW_STEP_NOTE_START = "sampling step "
+
+
+def _slow_step_note(h: float) -> str:
+    """The note on an application sampled at a step of ``h`` >= :data:`SLOW_STEP_S` seconds:
+    the step a millisecond column read as seconds gives (1 kHz reads as 1 s, 100 Hz as 10 s),
+    and nothing else in the file says so: a law with dynamics fitted on it is fitted 1000
+    times too slow (a rate-and-state D_c on its upper bound, `ok`)."""
+    return (f"{SLOW_STEP_NOTE_START}{h:.4g} s ({_rate(h):.3g} Hz), the time column read in seconds: a column in "
+            f"milliseconds is read through a reading profile with the time unit \"ms\" (docs/data.md)")
+
+
 def _velocity_sign(prep: Preparation, arrays: dict) -> None:
     """The ``velocity`` column is the sliding speed: a negative value is the direction of
     sliding (a rig run the other way, a reciprocating stroke), and the analysed phase takes
@@ -388,13 +434,14 @@ def prepare_application(arrays: dict, first_row: int, options: ReadOptions | Non
         _offset(prep, force, phase, opts)
     m = prep.stop - prep.start
     if m < MIN_SAMPLES:
-        return prep.fail([f"too short: loaded phase of {m} sample(s) (of {n} rows), need at least {MIN_SAMPLES}"],
-                         _rate(sampling_step(time)))
+        return prep.fail([_short_phase(arrays, phase, m, n, prep.absent)], _rate(sampling_step(time)))
     rows = first_row + prep.start + np.arange(m, dtype=np.int64)
     frame = time_frame(time[prep.start:prep.stop], rows, opts.max_gap)
     if isinstance(frame, list):
         return prep.fail(frame, _rate(sampling_step(time[prep.start:prep.stop])))
     prep.rate_hz = _rate(frame.h)
+    if frame.h >= SLOW_STEP_S:
+        prep.notes.append(_slow_step_note(frame.h))
     prep.grid = (frame.t0, frame.h)
     prep.inserted_at, prep.inserted_count = frame.inserted_at, frame.inserted_count
     prep.n_time_filled = frame.n_filled
