@@ -183,35 +183,14 @@ def read_export(path: Path, wanted: list[str], optional: list[str], *, separator
     ``optional`` it has). Raises DataFileError naming the file when no header is found,
     a value is not a number or the file cannot be read as ``encoding`` text. Columns in
     ``labels`` (an application id column) may hold text (:func:`_label_values`)."""
-    try:
-        with open(path, "rb") as fh:
-            bom = fh.read(2)
-        if bom in (b"\xff\xfe", b"\xfe\xff") and not encoding.lower().replace("-", "").startswith("utf16"):
-            # Excel's "Unicode text": a cp1252 or UTF-8 read of it finds no header in
-            # NUL-separated characters and showed them as the "first line"
-            raise DataFileError(f"encoded as UTF-16 (byte-order mark), read as {encoding}: set [file] encoding = "
-                                f"\"utf-16\" in the profile", source=str(path))
-        text = path.read_text(encoding=encoding)
-    except UnicodeDecodeError as exc:
-        raise DataFileError(f"not {encoding} text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}); "
-                            f"set [file] encoding in the profile", source=str(path)) from None
-    except OSError as exc:
-        raise DataFileError(f"cannot read: {exc.strerror or exc}", source=str(path)) from None
-    lines = text.lstrip("\ufeff").splitlines()
+    lines = _export_lines(path, encoding)
     sep, first = _separator(lines, wanted, separator)
     if first < 0:
         head = next((ln for ln in lines if ln.strip()), "")
         raise DataFileError(f"no header line with the profile's columns {', '.join(map(repr, wanted))} "
                             f"(first line: {head[:80]!r})", source=str(path))
     header = _split(lines[first], sep)
-    columns = [c for c in wanted + [o for o in optional if o in header]]
-    for c in dict.fromkeys(columns):
-        places = [k + 1 for k, h in enumerate(header) if h == c]
-        if len(places) > 1:   # header.index would take the first without a word (two thermocouples named alike)
-            raise DataFileError(f"column {c!r} appears {len(places)} times in the header at line {first + 1} "
-                                f"(columns {', '.join(map(str, places))}); rename the duplicates in the export",
-                                source=str(path))
-    index = {c: header.index(c) for c in columns}
+    index = _column_index(header, wanted + [o for o in optional if o in header], first, path)
     blocks, file_lines = [], [(k + 1, lines[k]) for k in range(first) if lines[k].strip()]
     file_meta = metadata_of(file_lines)
     pending = []
@@ -233,6 +212,39 @@ def read_export(path: Path, wanted: list[str], optional: list[str], *, separator
     if trailer:
         file_meta["after the last block"] = trailer
     return Export(path, sep, file_meta, blocks, stamps=bool(clock.get("stamps")))
+
+
+def _export_lines(path: Path, encoding: str) -> list[str]:
+    """The export's lines read as ``encoding`` text (a leading byte-order mark dropped);
+    DataFileError naming the file for a UTF-16 file read as another encoding, text that is
+    not ``encoding`` or a file that cannot be read."""
+    try:
+        with open(path, "rb") as fh:
+            bom = fh.read(2)
+        if bom in (b"\xff\xfe", b"\xfe\xff") and not encoding.lower().replace("-", "").startswith("utf16"):
+            # Excel's "Unicode text": a cp1252 or UTF-8 read of it finds no header in
+            # NUL-separated characters and showed them as the "first line"
+            raise DataFileError(f"encoded as UTF-16 (byte-order mark), read as {encoding}: set [file] encoding = "
+                                f"\"utf-16\" in the profile", source=str(path))
+        text = path.read_text(encoding=encoding)
+    except UnicodeDecodeError as exc:
+        raise DataFileError(f"not {encoding} text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}); "
+                            f"set [file] encoding in the profile", source=str(path)) from None
+    except OSError as exc:
+        raise DataFileError(f"cannot read: {exc.strerror or exc}", source=str(path)) from None
+    return text.lstrip("\ufeff").splitlines()
+
+
+def _column_index(header: list[str], columns: list[str], first: int, path: Path) -> dict[str, int]:
+    """Column name -> its position in ``header`` (the header line's index ``first``);
+    DataFileError naming both positions when the header names a column twice."""
+    for c in dict.fromkeys(columns):
+        places = [k + 1 for k, h in enumerate(header) if h == c]
+        if len(places) > 1:   # header.index would take the first without a word (two thermocouples named alike)
+            raise DataFileError(f"column {c!r} appears {len(places)} times in the header at line {first + 1} "
+                                f"(columns {', '.join(map(str, places))}); rename the duplicates in the export",
+                                source=str(path))
+    return {c: header.index(c) for c in columns}
 
 
 def _first_block_metadata(blocks: list, file_lines: list, file_meta: dict) -> None:
