@@ -553,3 +553,32 @@ def test_a_study_counts_marginal_applications_stable_and_says_so(tmp_path):
     damped = _EvaluatorStep(model.evaluator("c"), "c")
     damped.max_real({"mu": mus}, np.arange(n))
     assert damped.marginal_summary() is None
+
+
+def test_a_marginal_application_the_study_then_leaves_out_is_not_counted_marginal(tmp_path):
+    """The undamped brake with k = 100 N/m has its flutter boundary at mu* = 2.778 (closed
+    form), so a fitted coefficient of 2.5 is marginal, and the study then marks it
+    inadmissible (its steady coefficient is outside [0, 2]): it is not counted stable, and
+    results.MODEL.marginal counted it among the 'applications counted stable' all the same."""
+    from modelgen.uq.study import StudyOptions, _analyse, _EvaluatorStep
+    from modelgen.uq.tasks import AppRecord, law_of
+
+    (tmp_path / "userlaw.toml").write_text(
+        '[law]\nname = "userlaw"\ninputs = []\ncoefficient = "mu*q"\n\n[parameters]\n'
+        'mu = { default = 0.4, unit = "-", description = "level" }\n'
+        'q = { default = 1.0, unit = "-", description = "factor" }\n\n[measured]\nmu = "mu*q"\n')
+    path = tmp_path / "m.toml"
+    path.write_text(f'[model]\nname = "weak_userlaw"\nmechanics = "{MODELS / "hoffmann.toml"}"\n'
+                    'friction = "userlaw.toml"\n\n[defaults]\nk = 100.0\nc1 = 0.0\nc2 = 0.0\n')
+    k1, k2, k = 17.5, 18.0, 100.0
+    assert ((k1 - k2) ** 2 + k ** 2) / (2 * k * k2) == pytest.approx(2.778, abs=1e-3)
+    model = modelgen.load_model(path)
+    step = _EvaluatorStep(model.evaluator("c"), "c", law_of(model))
+    records = [AppRecord("weak_userlaw", i, "ok", "", params={"mu": mu, "q": 1.0})
+               for i, mu in enumerate([0.5, 1.5, 2.5, 2.9])]
+    study = _analyse(model, records, StudyOptions(), None, step)
+    assert [r.status for r in records] == ["ok", "ok", "inadmissible", "inadmissible"]
+    assert (study.nominal[:2] < 0).all() and np.isnan(study.nominal[2:]).all()
+    summary = step.marginal_summary(records)
+    assert summary["ids"] == [0, 1] and summary["applications"] == 2
+    assert summary["sentence"].startswith("2 applications counted stable are only marginally stable")

@@ -190,18 +190,26 @@ class _EvaluatorStep:
         values[self._outside(params) != ""] = np.nan
         return values
 
-    def marginal_summary(self) -> dict | None:
+    def marginal_summary(self, records=None) -> dict | None:
         """``results.MODEL.marginal``: how many applications' nominal sets are marginal, the rule
-        and a sentence; None when there are none."""
-        if not self.marginal:
+        and a sentence; None when there are none. ``records``: the study's applications
+        (:class:`~.tasks.AppRecord`); only those it still uses count (one marked inadmissible
+        after its max Re, such as a steady coefficient outside [0, 2], is not counted stable);
+        None: every one evaluated."""
+        from ..evaluator import NEUTRAL_ULPS
+
+        used = None if records is None else {r.application for r in records if r.usable}
+        ids = sorted(a for a in self.marginal if used is None or a in used)
+        if not ids:
             return None
-        k = len(self.marginal)
-        return {"applications": k, "ids": sorted(self.marginal),
-                "rule": "|max Re| <= 1000 eps ||A||_F: no mode grows; counted stable (enters as minus the bound)",
+        k = len(ids)
+        return {"applications": k, "ids": ids,
+                "rule": f"|max Re| <= {NEUTRAL_ULPS:g} eps ||A||_F: no mode grows; counted stable (enters as minus "
+                        "the bound)",
                 "sentence": (f"{k} application{'' if k == 1 else 's'} counted stable {'is' if k == 1 else 'are'} only "
-                             "marginally stable: every eigenvalue lies on the imaginary axis within round-off "
-                             "(an undamped structure below its flutter boundary), so no mode grows, but the verdict "
-                             "rests on damping the model does not have")}
+                             "marginally stable: the least damped eigenvalue lies on the imaginary axis within "
+                             "round-off (an undamped structure below its flutter boundary), so no mode grows, but the "
+                             "verdict rests on damping the model does not have")}
 
     def reasons(self, params: dict, applications=None) -> np.ndarray:
         _, reason = self.evaluator.validity(params)
@@ -778,7 +786,9 @@ def _run(data, columns, plan: StudyPlan, evaluators: dict, executor: Executor, s
             if ms.fe is not None:
                 ms.summary["fe"] = ms.fe.summary()
             elif getattr(steps[n], "marginal", None):
-                ms.summary["marginal"] = steps[n].marginal_summary()
+                summary = steps[n].marginal_summary(ms.records)
+                if summary is not None:
+                    ms.summary["marginal"] = summary
     added = run_addons(studies, sims, options, stages)
     if options.mc > 0:
         for k, ms in enumerate(studies.values()):
