@@ -191,7 +191,7 @@ def load_model(name_or_path) -> Model:
 #: the symbolic code a derivation depends on (package-relative): part of the derivation's and
 #: the law facts' cache keys
 SYMBOLIC_SOURCES = ("symbolic/derive.py", "symbolic/expressions.py", "symbolic/spec.py", "symbolic/similarity.py",
-                    "symbolic/steady_start.py")
+                    "symbolic/steady_start.py", "lawsim/steady.py")
 
 
 def cache_path(spec: ModelSpec) -> Path:

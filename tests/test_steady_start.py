@@ -208,3 +208,22 @@ def test_a_coefficient_out_of_range_from_the_composed_defaults_names_them(tmp_pa
     text = str(info.value)
     assert "coulomb.toml: key 'law.coefficient': the steady coefficient of friction is 2.5 at the steady state of " \
            f"'hoffmann_c25' at the default parameters (with the [defaults] of {path}: mu = 2.5), outside [0, 2]" in text
+
+
+def test_the_load_check_and_the_per_set_check_judge_a_root_alike():
+    """At load (:func:`is_root`) and per parameter set (:func:`modelgen.lawsim.steady.is_root_batch`,
+    the evaluators and the fit-time check) a root is one rule. This Jacobian's equilibrated
+    condition is 8.5e11 in the 2-norm, which the load check used, and 1.0e12 in the infinity
+    norm, which the per-set check uses: the law's defaults were a root at load and the same
+    point 'not a root' in every evaluator. A well-conditioned Jacobian is a root for both."""
+    from modelgen.lawsim.steady import is_root_batch
+    from modelgen.symbolic.steady_start import is_root
+
+    near = np.array([[0.014631406532973627, 0.014331193588713764, 0.03409243381916486],
+                     [0.18818901422919884, 0.18433087704137133, 0.43851746265978603],
+                     [0.31575657100843335, 0.30928357094027414, 0.735777930517713]])
+    x = np.zeros(3)
+    for jac, expected in ((near, False), (np.array([[2.0, 1.0, 0.0], [0.0, 3.0, 1.0], [1.0, 0.0, 4.0]]), True)):
+        batch = bool(is_root_batch(x[:, None], (jac @ x)[:, None], jac[None])[0])
+        assert batch is expected
+        assert is_root(lambda z, a=jac: a @ z, lambda z, a=jac: a, x) is batch

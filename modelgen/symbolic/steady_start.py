@@ -25,9 +25,14 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 
+# a root: the full Newton step there is below STEP_TOLERANCE (relative to 1 + max|x|) and the
+# Jacobian's equilibrated condition number below CONDITION_LIMIT -- the rule every evaluator
+# applies per parameter set (one definition, :mod:`modelgen.lawsim.steady`)
+from ..lawsim.steady import ROOT_CONDITION_LIMIT as CONDITION_LIMIT
+from ..lawsim.steady import ROOT_STEP_TOLERANCE as STEP_TOLERANCE
+from ..lawsim.steady import equilibrated_condition
+
 TOLERANCE = 1e-9
-STEP_TOLERANCE = 1e-6   # a root: the full Newton step there is below this, relative to 1 + max|x|
-CONDITION_LIMIT = 1e12  # ... and the Jacobian's condition number (rows and columns equilibrated) below this
 STATE_STARTS = (1.0, 0.5, 0.1, 10.0, 0.0)
 ASYMPTOTE = ("Newton runs along an asymptote, not to a root: the residual only tends to zero while the "
              "state runs away, the full Newton step does not shrink or the Jacobian is singular there")
@@ -104,25 +109,10 @@ def is_root(f, J, x) -> bool:
         jac = J(x)
         if not np.all(np.isfinite(jac)):
             return False
-        if jac.size and _equilibrated_condition(jac) > CONDITION_LIMIT:
+        if jac.size and not equilibrated_condition(jac[None])[0] < CONDITION_LIMIT:
             return False
         step = np.linalg.lstsq(jac, -f(x), rcond=None)[0] if jac.size else np.empty(0)
     return bool(np.all(np.abs(step) <= STEP_TOLERANCE * (1.0 + np.max(np.abs(x), initial=0.0))))
-
-
-def _equilibrated_condition(jac: np.ndarray) -> float:
-    """The condition number of ``jac`` with its rows, then its columns, scaled to a largest
-    entry of 1: independent of the units of the equations and unknowns (a stiffness of 1e9
-    N/m beside a coefficient of friction does not make a Jacobian singular); inf when a row
-    or column is zero."""
-    rows = np.max(np.abs(jac), axis=1, keepdims=True)
-    if not np.all(rows > 0):
-        return np.inf
-    scaled = jac / rows
-    cols = np.max(np.abs(scaled), axis=0, keepdims=True)
-    if not np.all(cols > 0):
-        return np.inf
-    return float(np.linalg.cond(scaled / cols))
 
 
 def _root(rows, unknowns, start) -> tuple[np.ndarray | None, bool]:
