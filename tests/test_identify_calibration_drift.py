@@ -106,3 +106,10 @@ def test_sensor_offsets_are_per_output_and_checked():
     assert B.shape == (11, 3) and np.allclose(B[:, 0], 1.0) and np.allclose(B[:, 1:], trend_basis(11, 2))
     with pytest.raises(ValueError, match="trend degrees"):
         TrendOutputError(law, degree=1, constant=["x"])
+    # an offset on an output without a trend has no column to sit in: refused, not dropped
+    flat = {name: (0 if name == "mu" else 1) for name in law.outputs}
+    with pytest.raises(ValueError, match="offsets of \\['mu'\\]"):
+        TrendOutputError(law, degree=flat, constant=["mu"])
+    every = TrendOutputError(law, degree=flat, constant=True)
+    assert every.constant == set(law.outputs) - {"mu"} and every._degrees() == [0 if n == "mu" else 2
+                                                                                  for n in law.outputs]

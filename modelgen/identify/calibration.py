@@ -254,8 +254,9 @@ def _fit(app, law, strategy: str, signals=None):
 
 #: strategy prefix of output error with a level trend of degree N per output
 #: (``output-error-trendN``, or per output ``output-error-trendmu=6,T_p=1``:
-#: :class:`.trend.TrendOutputError`); a suffix ``+offset`` adds every output's constant
-#: (a sensor offset), ``+offset=mu`` (``:``-separated outputs) only those outputs
+#: :class:`.trend.TrendOutputError`); a suffix ``+offset`` adds the constant (a sensor
+#: offset) of every output with a trend, ``+offset=mu`` (``:``-separated outputs, each with a
+#: trend) only those outputs'
 TREND = "output-error-trend"
 
 

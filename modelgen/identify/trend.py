@@ -54,11 +54,14 @@ class TrendOutputError(OutputError):
                  constant=()):
         super().__init__(law, options, start, weights)
         outputs = list(law.outputs) if hasattr(law, "outputs") else []
+        degrees = dict(degree) if isinstance(degree, dict) else {name: int(degree) for name in outputs}
         #: the outputs whose trend includes their constant (a sensor offset: True for every
         #: output with a trend): their mean level is then not the effective law's
-        self.constant = set(outputs) if constant is True else set(constant or ())
-        degrees = dict(degree) if isinstance(degree, dict) else {name: int(degree) for name in outputs}
+        self.constant = ({name for name in outputs if degrees.get(name, 0)} if constant is True
+                         else set(constant or ()))
         unknown = sorted((set(degrees) | self.constant) - set(outputs)) if outputs else []
+        # an offset needs a trend to sit in (degree 0 has no columns): it would be dropped unsaid
+        unknown += sorted(name for name in self.constant if name in outputs and not degrees.get(name, 0))
         if unknown or any(d < 0 for d in degrees.values()) or not any(degrees.values()):
             raise ValueError(f"trend degrees {degrees} (offsets of {sorted(self.constant)}): per output of {outputs}, "
                              ">= 0, one at least >= 1")
