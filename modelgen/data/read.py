@@ -611,7 +611,8 @@ def _csv_layout(lines: list[str]) -> tuple[str, str, list[str] | None]:
     The delimiter is the one of :data:`CSV_DELIMITERS` that splits the header into the
     most fields; with ``;`` or a tab, numbers written with a decimal comma (``0,41``; a
     spreadsheet in a German or French locale) are read as such when the first data line
-    has such a field and none with a decimal point; the units row is :func:`_units_row`."""
+    with a decimal mark (among the first :data:`DECIMAL_PROBE_LINES`) has such a field and
+    none with a decimal point; the units row is :func:`_units_row`."""
     header = lines[0] if lines else ""
     delimiter = max(CSV_DELIMITERS, key=lambda d: (len(header.split(d)), d == ","))
     decimal = "."
