@@ -74,6 +74,19 @@ def test_a_line_inside_the_data_of_a_profiled_export_is_refused_not_the_end_of_i
     assert "run_001.txt" in line and "line 101" in line and needle in line and "204 data row(s) follow" in line
 
 
+def test_a_line_whose_time_is_not_a_number_names_the_time_column_not_the_first(tmp_path, capsys):
+    """The line that would end the data has every field, but its time (the export's second
+    column) is text: the refusal named 'its first column', which holds a number there."""
+    (tmp_path / "p.toml").write_text('[profile]\nname = "p"\n[columns]\ntime = { column = "t" }\n'
+                                     'mu = { column = "mu" }\n')
+    rows = ["mu,t"] + [f"0.4,{k * 0.01:.2f}" for k in range(300)]
+    rows[101] = "0.4,Pause"
+    (tmp_path / "e.csv").write_text("\n".join(rows) + "\n")
+    line = _one_line(capsys, ["data", "info", "--profile", tmp_path / "p.toml", tmp_path / "e.csv"])
+    assert "e.csv" in line and "line 102 holds '0.4,Pause', not a data row (its time column 't' is not a number)" \
+        in line and "199 data row(s) follow" in line
+
+
 def test_a_summary_row_after_the_data_of_a_profiled_export_stays_metadata(tmp_path):
     """A trailing summary row (nothing after it) is not data and ends the block as before."""
     (tmp_path / "rig.toml").write_text(PROFILE)

@@ -335,7 +335,7 @@ def _require_end_of_data(lines, i, header, index, sep, decimal, header_line, pat
         shown = repr(text if len(text) <= 40 else text[:40] + "...")
         fields = _split(lines[i], sep)
         shape = (f"{len(fields)} field(s) where the header at line {header_line} has {len(header)}"
-                 if len(fields) < width else "its first column is not a number")
+                 if len(fields) < width else f"its time column {next(iter(index))!r} is not a number")
         raise DataFileError(f"line {i + 1} holds {shown}, not a data row ({shape}), but {following} data row(s) "
                             f"follow it: the data of the block under line {header_line} would end there and the "
                             f"rows after it would be lost; remove the line or complete its fields", source=str(path))
