@@ -260,6 +260,11 @@ def test_undamped_hoffmann_below_its_flutter_boundary_is_marginal_counted_stable
         assert ev.validity(p)[0].all()
         reason = ev.neutral(p, ev.max_real(p, neutral=False))
         assert all(r.startswith("marginal: max Re") for r in reason[:40]) and not any(reason[40:])
+        # is_stable is sign-only in every evaluator (generated: Routh-Hurwitz): a marginal set is
+        # not stable there, in the reference evaluator too (it followed max_real and said stable)
+        assert not ev.is_stable(p).any(), backend
+    damped = {"mu": np.array([0.2, 0.3, 0.5])}
+    assert [model.evaluator(b).is_stable(damped).tolist() for b in BACKENDS] == [[True, True, False]] * 3
 
 
 def test_damped_hoffmann_critical_coefficient_matches_an_independent_bisection():
