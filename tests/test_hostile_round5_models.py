@@ -587,3 +587,5 @@ def test_a_marginal_application_the_study_then_leaves_out_is_not_counted_margina
     summary = step.marginal_summary(records)
     assert summary["ids"] == [0, 1] and summary["applications"] == 2
     assert summary["sentence"].startswith("2 applications counted stable are only marginally stable")
+    assert step.marginal_entry(records) == {"marginal": summary}
+    assert step.marginal_entry([r for r in records if r.application >= 2]) == {}

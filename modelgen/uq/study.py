@@ -211,6 +211,12 @@ class _EvaluatorStep:
                              "round-off (an undamped structure below its flutter boundary), so no mode grows, but the "
                              "verdict rests on damping the model does not have")}
 
+    def marginal_entry(self, records) -> dict:
+        """``{"marginal": marginal_summary(records)}`` for the model's summary, ``{}`` when none
+        of the applications the study still uses is marginal."""
+        summary = self.marginal_summary(records)
+        return {} if summary is None else {"marginal": summary}
+
     def reasons(self, params: dict, applications=None) -> np.ndarray:
         _, reason = self.evaluator.validity(params)
         reason = np.asarray(reason, dtype=object).copy()
@@ -786,9 +792,7 @@ def _run(data, columns, plan: StudyPlan, evaluators: dict, executor: Executor, s
             if ms.fe is not None:
                 ms.summary["fe"] = ms.fe.summary()
             elif getattr(steps[n], "marginal", None):
-                summary = steps[n].marginal_summary(ms.records)
-                if summary is not None:
-                    ms.summary["marginal"] = summary
+                ms.summary.update(steps[n].marginal_entry(ms.records))
     added = run_addons(studies, sims, options, stages)
     if options.mc > 0:
         for k, ms in enumerate(studies.values()):
