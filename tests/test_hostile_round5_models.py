@@ -209,6 +209,8 @@ def test_a_matrix_model_with_a_coefficient_outside_0_2_at_its_defaults_is_refuse
     text = str(info.value)
     assert f"{law}.toml: key 'law.coefficient': the steady coefficient of friction is {shown}" in text
     assert "outside [0, 2]" in text and "\n" not in text
+    # the value comes from the composed file's [defaults], which is named (the law file holds 0.4 / 0.0736)
+    assert f"(with the [defaults] of {path}: {defaults})" in text
     capsys.readouterr()
     assert main(["docs", str(path), "--out", str(tmp_path / "docs")]) == 2
     err = capsys.readouterr().err.strip()

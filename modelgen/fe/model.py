@@ -110,9 +110,11 @@ def _check_default_coefficient(spec, system) -> None:
     lo, hi = spec.law.fit.ranges.get(COEFFICIENT_KEY, COEFFICIENT_RANGE)
     if np.isfinite(value) and lo <= value <= hi:
         return
+    overrides = ", ".join(f"{k} = {v:g}" for k, v in getattr(spec, "overrides", {}).items())
+    taken = f" (with the [defaults] of {spec.path}: {overrides})" if overrides else ""
     raise ModelFileError(f"key 'law.coefficient': the steady coefficient of friction is {value:.6g} at the operating "
-                         f"point of matrix model {spec.name!r} at the default parameters, outside [{lo:g}, {hi:g}] "
-                         "where a coefficient of friction lies", source=str(spec.law.path))
+                         f"point of matrix model {spec.name!r} at the default parameters{taken}, outside "
+                         f"[{lo:g}, {hi:g}] where a coefficient of friction lies", source=str(spec.law.path))
 
 
 def load_fe_model(path) -> FEModel:
