@@ -14,6 +14,12 @@ Three methods, tried in turn until one converges (the one used is reported):
 
 A solution is accepted when a final Newton step changes no state by more than 1e-11 of its
 magnitude and every rate is finite.
+
+What a root is, wherever a steady state is solved (at load, :mod:`modelgen.symbolic.steady_start`;
+per parameter set in the evaluators, :mod:`modelgen.reference` and the generated ones; the
+fit-time check, :mod:`modelgen.identify.admissible`), is defined once here:
+:func:`equilibrated_condition` below :data:`ROOT_CONDITION_LIMIT` and the full Newton step
+below :data:`ROOT_STEP_TOLERANCE` (:func:`is_root_batch`).
 """
 
 from __future__ import annotations
