@@ -134,14 +134,9 @@ class Evaluator(abc.ABC):
         return self._marginal_as_stable(params, values) if neutral else values
 
     def is_stable(self, params) -> np.ndarray:
-        """bool (N,): every finite eigenvalue has a negative real part (False where invalid).
-        Sign-only, as the generated evaluators' Routh-Hurwitz test: a marginal set
-        (:meth:`neutral`, which :meth:`max_real` counts stable) is not stable here, as there."""
-        values = np.asarray(self.max_real(params, neutral=False), dtype=np.float64)
+        """bool (N,): every finite eigenvalue has a negative real part (False where invalid)."""
         with np.errstate(invalid="ignore"):
-            stable = values < 0
-        stable[self.marginal_sets(params, values)[0]] = False
-        return stable
+            return self.max_real(params) < 0
 
     def modes(self, params) -> tuple[np.ndarray, np.ndarray]:
         """``(frequency Hz, damping ratio)`` per eigenvalue, each (N, n_finite), eigenvalue order."""

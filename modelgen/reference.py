@@ -124,6 +124,17 @@ class ReferenceEvaluator(Evaluator):
 
     # ------------------------------------------------------------------ API
 
+    def is_stable(self, params) -> np.ndarray:
+        """bool (N,): every finite eigenvalue has a negative real part (False where invalid).
+        Sign-only, as the generated evaluators' Routh-Hurwitz test: a marginal set
+        (:meth:`~modelgen.evaluator.Evaluator.neutral`, which :meth:`max_real` counts stable)
+        is not stable here, as there."""
+        values = np.asarray(self.max_real(params, neutral=False), dtype=np.float64)
+        with np.errstate(invalid="ignore"):
+            stable = values < 0
+        stable[self.marginal_sets(params, values)[0]] = False
+        return stable
+
     def equilibrium(self, params=None) -> dict[str, np.ndarray]:
         """Steady state per set: mad coord name -> (N,); NaN where invalid."""
         X, _, _ = self._steady(self.parameter_array(params))

@@ -267,6 +267,9 @@ def test_undamped_hoffmann_below_its_flutter_boundary_is_marginal_counted_stable
         assert not ev.is_stable(p).any(), backend
     damped = {"mu": np.array([0.2, 0.3, 0.5])}
     assert [model.evaluator(b).is_stable(damped).tolist() for b in BACKENDS] == [[True, True, False]] * 3
+    # a matrix model's evaluator answers is_stable too (its max_real has no marginal rule)
+    fe = modelgen.load_model(FE_DATA / "hoffmann_matrix_coulomb.toml").evaluator("sparse")
+    assert fe.is_stable(damped).tolist() == [True, True, False]
 
 
 def test_damped_hoffmann_critical_coefficient_matches_an_independent_bisection():
