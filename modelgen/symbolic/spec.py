@@ -327,6 +327,20 @@ def normalise(name: str) -> str:
     return unicodedata.normalize("NFKC", name)
 
 
+def written_name_problem(name: str) -> str:
+    """Why ``name`` is refused although its NFKC form is a name ("" if it is not): Python's
+    tokenizer reads a name *before* normalising it, so ``μ₀`` (a subscript digit) or ``k²``
+    is no name in an expression, while NFKC would make it ``μ0`` or ``k2`` (another name,
+    perhaps a declared one). Such a key or name is refused rather than read as its NFKC form."""
+    canonical = normalise(name)
+    if canonical == name or name.isidentifier() or not canonical.isidentifier():
+        return ""
+    bad = next((ch for i, ch in enumerate(name) if not ("a" + name[:i + 1]).isidentifier()), name[0])
+    return (f"{name!r} is not a name as written: {bad!r} (U+{ord(bad):04X} {unicodedata.name(bad, '?')}) "
+            f"cannot be used in an expression, and Unicode normalisation (NFKC) would read it as "
+            f"{canonical!r}; write {canonical!r}")
+
+
 def _normalised_keys(document: dict, source: str) -> dict:
     """Copy of a TOML document with every table key NFKC-normalised (iterative walk).
 
@@ -340,6 +354,9 @@ def _normalised_keys(document: dict, source: str) -> dict:
         for key, value in items:
             label = key
             if isinstance(old, dict):
+                problem = written_name_problem(key)
+                if problem:
+                    raise ModelFileError(f"key {where + key!r}: {problem}", source=source)
                 label = normalise(key)
                 if label in new:
                     first = next(k for k in old if normalise(k) == label)
@@ -397,6 +414,8 @@ class ModelFile:
         shown = name if len(name) <= 40 else name[:39] + "…"
         if len(name) > MAX_NAME:
             raise self.fail(where, f"{shown!r} is longer than {MAX_NAME} characters ({len(name)})")
+        if written_name_problem(name):
+            raise self.fail(where, written_name_problem(name))
         canonical = normalise(name)
         if (not canonical.isidentifier() or canonical.startswith("_") or keyword.iskeyword(canonical)
                 or canonical in expressions.FUNCTIONS or canonical == "dot"):
