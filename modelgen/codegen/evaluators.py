@@ -257,11 +257,27 @@ class GeneratedEvaluator(Evaluator):
         return self._marginal_as_stable(params, values) if neutral else values
 
     def is_stable(self, params) -> np.ndarray:
-        """Sign-only stability (Routh-Hurwitz on the characteristic polynomial), bool (N,).
+        """Sign-only stability (Routh-Hurwitz on the characteristic polynomial), bool (N,),
+        with the marginal rule of :meth:`max_real`: it agrees with ``max_real(params) < 0``.
 
-        Invalid sets are reported as not stable (see :meth:`validity` for the reason).
+        Invalid sets are reported as not stable (see :meth:`validity` for the reason). A set
+        Routh-Hurwitz finds not stable whose roots all lie left of the marginal screen
+        (:meth:`~modelgen.evaluator.Evaluator._neutral_screen`; the polynomial shifted by it
+        passes) may be marginal: only those have their eigenvalues computed, and a marginal
+        one is stable (an undamped brake below its flutter boundary, max Re +-3e-16).
         """
-        return self._masked(params, self._is_stable_of, False)
+        stable = self._masked(params, self._is_stable_of, False)
+        maybe = np.flatnonzero(~stable)
+        if maybe.size:
+            P = self.parameter_array(params)
+            P = np.broadcast_to(P, (P.shape[0], stable.size))[:, maybe]
+            sub = dict(zip(self.parameter_names, P))
+            near = numeric.hurwitz_stable(numeric.shifted(self.char_poly(sub), -self._neutral_screen()))
+            if near.any():
+                sub = {name: values[near] for name, values in sub.items()}
+                with np.errstate(invalid="ignore"):
+                    stable[maybe[near]] = self.max_real(sub) < 0
+        return stable
 
     def _states(self, states, p):
         y = np.asarray(states, dtype=np.float64)

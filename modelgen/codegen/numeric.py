@@ -5,6 +5,17 @@ from __future__ import annotations
 import numpy as np
 
 
+def shifted(c: np.ndarray, sigma: float) -> np.ndarray:
+    """Coefficients (N, n+1), descending, of ``p(s - sigma)`` for the polynomials ``c``: every
+    root moved right by ``sigma`` (repeated synthetic division, a Taylor shift)."""
+    q = np.array(c, dtype=np.float64)
+    n = q.shape[1] - 1
+    for i in range(n):
+        for j in range(1, n + 1 - i):
+            q[:, j] -= sigma * q[:, j - 1]
+    return q
+
+
 def hurwitz_stable(c: np.ndarray) -> np.ndarray:
     """Sign-only stability of polynomials ``c`` (N, n+1), descending powers, vectorised.
 
