@@ -13,7 +13,10 @@ Three methods, tried in turn until one converges (the one used is reported):
    step halved on failure, down to 1e-9).
 
 A solution is accepted when a final Newton step changes no state by more than 1e-11 of its
-magnitude and every rate is finite.
+magnitude, every rate is finite and the free states' Jacobian there is conditioned (the
+evaluators' root rule, :func:`is_root_batch`: its equilibrated condition number below
+:data:`ROOT_CONDITION_LIMIT`); a converged point with a singular Jacobian (a steady state
+that is not determined, or an asymptote) raises :class:`NoSteadyState` with the reason.
 """
 
 from __future__ import annotations
@@ -159,7 +162,13 @@ def steady_state(rates, jacobian, guess, fixed: dict | None = None) -> tuple[np.
         if ok:
             z, ok = _newton(P, z)     # polish: the acceptance test is one final Newton step
         if ok:
-            return P.full(z), name
+            condition = float(equilibrated_condition(P.J(z)[None])[0])
+            if condition < ROOT_CONDITION_LIMIT:
+                return P.full(z), name
+            # the evaluators' root rule (is_root_batch): a Newton that converges on a singular
+            # Jacobian has found a point of a continuum (or an asymptote), not the steady state
+            raise NoSteadyState(f"{name} reached |rate| {_norm(P.f(z)):.3g} where the Jacobian's equilibrated "
+                                f"condition number is {condition:.3g} (limit {ROOT_CONDITION_LIMIT:.0e}): {NOT_A_ROOT}")
         reached.append(f"{name}: |rate| {_norm(P.f(z)):.3g}")
     raise NoSteadyState("; ".join(reached))
 
