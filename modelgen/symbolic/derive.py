@@ -471,6 +471,12 @@ class _Derivation:
             expr = expr.subs({sym: contact[name] for name, sym in zip(law.inputs, self.inputs)})
             self.conditions.append((cond.reason, _finite(_tidy(expr.subs(self.at_rest).subs(self.to_eq)),
                                                          cond_where)))
+        # a mass is positive in every set, not only at the defaults (_check_masses): a set with
+        # m <= 0 is invalid with the reason, never a verdict (m = -1 gave max Re +3.6, "unstable")
+        for c, mass in zip(mech.coordinates, self.masses):
+            mass = _tidy(mass.subs(self.at_rest).subs(self.to_eq))
+            if not (mass.is_number and mass.is_positive):
+                self.conditions.append((f"mass of coordinate {c.name} is not positive", mass))
 
     # ------------------------------------------------------------------ steady state
 
