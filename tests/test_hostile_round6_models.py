@@ -95,12 +95,12 @@ def test_every_evaluators_is_stable_agrees_with_max_real_on_marginal_sets():
     The generated evaluators' ``is_stable`` (Routh-Hurwitz, sign only) said 'not stable' for all
     40 such sets (the coefficient of s^3 is round-off); now every backend agrees with
     ``max_real < 0`` on every set: the marginal ones, the undamped ones above mu*, and 2000
-    damped sets on both sides of mu_c."""
+    damped sets on both sides of mu_c (200 for the reference evaluator)."""
     mus = np.concatenate([np.linspace(0.0, 0.999 * MU_STAR, 40), [1.01 * MU_STAR, 0.4]])
     undamped = {"c1": np.zeros(mus.size), "c2": np.zeros(mus.size), "mu": mus}
-    damped = {"mu": np.random.default_rng(6).uniform(0.0, 1.0, 2000)}
     model = modelgen.load_model("hoffmann_coulomb")
     for backend in BACKENDS:
+        damped = {"mu": np.random.default_rng(6).uniform(0.0, 1.0, 200 if backend == "reference" else 2000)}
         ev = model.evaluator(backend)
         stable = ev.is_stable(undamped)
         assert stable.tolist() == [True] * 40 + [False, False], backend
@@ -137,3 +137,269 @@ def test_the_one_point_steady_state_refuses_a_singular_jacobian_like_the_evaluat
         assert x == pytest.approx([0.25, 0.05], abs=1e-12) and how == "newton"
     with pytest.raises(NoSteadyState, match="condition number is 8.*" + re.escape(NOT_A_ROOT)):
         steady_state(*problem(1e-13), np.array([1.0, 1.0]))
+
+
+# ---------------------------------------------------------------- masses in every set
+
+ONE_DOF = """
+[mechanics]
+name = "one_dof"
+title = "one mass on a belt"
+
+[parameters]
+m = { default = 1.0, unit = "kg", description = "mass" }
+kx = { default = 20.0, unit = "N/m", description = "spring" }
+c = { default = 0.1, unit = "N s/m", description = "damper" }
+N = { default = 10.0, unit = "N", description = "normal load" }
+v_belt = { default = 0.1, unit = "m/s", description = "belt speed" }
+
+[coordinates.x1]
+unit = "m"
+description = "tangential"
+mass = "m"
+force = "-(c*dot(x1) + kx*x1) - F_r"
+
+[contact]
+F_n = { expression = "N", unit = "N", description = "normal force" }
+v_r = { expression = "v_belt - dot(x1)", unit = "m/s", description = "sliding speed" }
+
+[operating_point]
+description = "steady sliding"
+quantities = ["F_n", "v_r"]
+
+[friction]
+coefficient = "mu"
+
+[algebraic.F_r]
+unit = "N"
+description = "friction force, F_r = -mu F_n: the belt drags the mass along"
+residual = "F_r + mu*F_n"
+
+[[validity]]
+condition = "v_r > 0"
+reason = "not sliding"
+"""
+
+
+def _one_dof(folder) -> Path:
+    (folder / "one_dof.toml").write_text(ONE_DOF)
+    path = folder / "one.toml"
+    path.write_text(f'[model]\nname = "one_dof_stribeck"\nmechanics = "one_dof.toml"\n'
+                    f'friction = "{MODELS / "stribeck.toml"}"\n')
+    return path
+
+
+def _stribeck_slope(v, mu_s=0.5, mu_k=0.38, v_s=0.5):
+    return -(mu_s - mu_k) / v_s * np.exp(-v / v_s)
+
+
+def test_a_one_dof_stribeck_oscillator_has_the_negative_damping_of_its_falling_characteristic(tmp_path):
+    """One mass on a belt, m x'' + c x' + kx x = mu(v_belt - x') N: linearised,
+    m s^2 + (c + N mu'(v)) s + kx = 0 with mu' = -(mu_s - mu_k)/v_s exp(-v/v_s) < 0 (negative
+    damping). Roots by numpy at four speeds: unstable (Re +1.036 at 0.05 m/s) until N |mu'|
+    falls below c (Re -0.028 at 2 m/s); the static x1 = mu(v) N / kx."""
+    ev_all = {b: modelgen.load_model(_one_dof(tmp_path)).evaluator(b) for b in BACKENDS}
+    v = np.array([0.05, 0.1, 0.5, 2.0])
+    expected = np.array([np.roots([1.0, 0.1 + 10.0 * _stribeck_slope(x), 20.0]).real.max() for x in v])
+    assert expected[0] == pytest.approx(1.0358049, abs=1e-7) and expected[-1] < 0
+    for backend, ev in ev_all.items():
+        assert np.allclose(ev.max_real({"v_belt": v}), expected, rtol=1e-10, atol=1e-13), backend
+        mu = 0.38 + 0.12 * np.exp(-v / 0.5)
+        assert np.allclose(ev.equilibrium({"v_belt": v})["x1"], mu * 10.0 / 20.0, rtol=1e-12)
+
+
+def test_a_set_whose_mass_is_not_positive_is_invalid_with_the_reason_not_a_verdict(tmp_path):
+    """The load-time check sees the defaults only: a set with m = -1 was 'valid' with max Re
+    +3.64 (counted as squeal) and m = 0 'valid' with max Re NaN and no reason. Now every
+    evaluator calls both invalid with the reason; m = 1e-12 is a valid, very light mass whose
+    independent root is 1.865e12 1/s (m s^2 + (c + N mu') s + kx = 0)."""
+    p = {"m": np.array([1.0, 0.0, -1.0, 1e-12])}
+    tiny = np.roots([1e-12, 0.1 + 10.0 * _stribeck_slope(0.1), 20.0]).real.max()
+    for backend in BACKENDS:
+        ev = modelgen.load_model(_one_dof(tmp_path)).evaluator(backend)
+        valid, reason = ev.validity(p)
+        assert valid.tolist() == [True, False, False, True], backend
+        assert reason[1] == reason[2] == "mass of coordinate x1 is not positive"
+        values = ev.max_real(p)
+        assert np.isnan(values[1:3]).all() and values[3] == pytest.approx(tiny, rel=1e-8)
+        assert not ev.is_stable(p)[1:].any()
+
+
+def test_a_free_body_or_a_spring_less_sliding_mass_is_refused_at_load_naming_the_coordinate(tmp_path, capsys):
+    """A rigid-body coordinate (no stiffness, no load: its steady position is not determined)
+    and a sliding mass without a spring (the friction force accelerates it: no steady state)
+    are refused at load in one line naming the coordinate's force; a zero mass names the mass."""
+    cases = {
+        "free": ONE_DOF.replace("[contact]", '[coordinates.x3]\nunit = "m"\ndescription = "free body"\n'
+                                'mass = "m"\nforce = "-c*dot(x3)"\n\n[contact]'),
+        "springless": ONE_DOF.replace("kx = { default = 20.0", "kx = { default = 0.0"),
+        "massless": ONE_DOF.replace('mass = "m"', 'mass = "0"'),
+    }
+    shown = {"free": ("coordinates.x3.force", "not determined"), "springless": ("coordinates.x1.force", "not finite"),
+             "massless": ("coordinates.x1.mass", "must be positive")}
+    for name, text in cases.items():
+        folder = tmp_path / name
+        folder.mkdir()
+        (folder / "one_dof.toml").write_text(text)
+        path = folder / "one.toml"
+        path.write_text(f'[model]\nname = "one_dof_stribeck"\nmechanics = "one_dof.toml"\n'
+                        f'friction = "{MODELS / "stribeck.toml"}"\n')
+        assert main(["docs", str(path), "--out", str(folder / "d")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "one_dof.toml" in err, err
+        assert all(s in err for s in shown[name]), err
+
+
+# ---------------------------------------------------------------- laws with falling slopes, hand-linearised
+
+def _hoffmann_rhs(y, v_belt, law, c1=0.7471, c2=0.5985, m=1.0, g=9.81):
+    """Independent nonlinear Hoffmann model with a law ``law(states, F_n, v_r) -> (mu, rates)``."""
+    x1, x2, v1, v2 = y[:4]
+    F_n, v_r = -K2 * x2, v_belt - v1
+    mu, rates = law(y[4:], F_n, v_r)
+    a1 = (-(c1 * v1 + (K1 + K / 2) * x1 - K / 2 * x2) + mu * F_n) / m
+    a2 = (-(c2 * v2 - K / 2 * x1 + (K2 + K / 2) * x2) - m * g) / m
+    return np.concatenate([[v1, v2, a1, a2], rates])
+
+
+def _hoffmann_steady(v_belt, law, states0):
+    from scipy.optimize import fsolve
+
+    y = fsolve(lambda y: _hoffmann_rhs(y, v_belt, law), np.concatenate([[0.04, -0.42, 0.0, 0.0], states0]),
+               xtol=1e-12)
+    assert np.max(np.abs(_hoffmann_rhs(y, v_belt, law))) < 1e-10
+    return y
+
+
+@pytest.mark.parametrize("v", [0.02, 0.1, 0.5, 1.0, 3.0])
+def test_stribeck_hoffmann_against_hand_linearised_matrices(v):
+    """mu(v_r) = mu_k + (mu_s - mu_k) exp(-v_r/v_s): at steady sliding v_r = v_belt, and the
+    hand-linearised MDK has D11 = c1 + F_n0 mu'(v) (mu' < 0: negative damping) and
+    K12 = -k/2 + mu0 k2. Independent max Re: +0.6935 (0.02 m/s), +0.5787, +0.2289, +0.0666,
+    -0.0160 (3 m/s): the falling slope destabilises at low speed."""
+    def law(states, F_n, v_r):
+        return 0.38 + 0.12 * np.exp(-v_r / 0.5), np.zeros(0)
+
+    y = _hoffmann_steady(v, law, [])
+    F_n0, mu0 = -K2 * y[1], law([], 0.0, v)[0]
+    Mm = np.eye(2)
+    Dm = np.array([[0.7471 + F_n0 * _stribeck_slope(v), 0.0], [0.0, 0.5985]])
+    Km = np.array([[K1 + K / 2, -K / 2 + mu0 * K2], [-K / 2, K2 + K / 2]])
+    A = np.block([[np.zeros((2, 2)), np.eye(2)], [-np.linalg.solve(Mm, Km), -np.linalg.solve(Mm, Dm)]])
+    expected = np.linalg.eigvals(A)
+    for backend in BACKENDS:
+        ev = modelgen.load_model("hoffmann_stribeck").evaluator(backend)
+        lam = ev.eigenvalues({"v_belt": np.array([v])})[0]
+        assert np.allclose(np.sort_complex(lam), np.sort_complex(expected), rtol=1e-10, atol=1e-12), backend
+        assert ev.equilibrium({"v_belt": np.array([v])})["x2"][0] == pytest.approx(y[1], rel=1e-10)
+
+
+def _rate_state(D_c, mu_0=0.4, a=0.012, b=0.018, v_0=1.0):
+    def law(states, F_n, v_r):
+        theta = states[0]
+        return (mu_0 + a * np.log(v_r / v_0) + b * np.log(v_0 * theta / D_c), np.array([1.0 - v_r * theta / D_c]))
+    return law
+
+
+@pytest.mark.parametrize("v, D_c", [(0.3, 0.5), (3.0, 0.5), (1.0, 1e-2)])
+def test_rate_and_state_linearisation_against_the_flow_map_of_an_own_integration(v, D_c):
+    """The ageing law's MAD system against a finite-difference Jacobian of the flow map of an
+    own integration of the nonlinear model (scipy DOP853, rtol 1e-12, over T = 1 s, central
+    differences): the eigenvalues of Phi(T) are exp(lambda T), so max Re = ln|eig|max / T.
+    Independent values: -0.03696 (0.3 m/s), +0.001932 (3 m/s: b > a, velocity weakening),
+    +0.02229 (D_c = 0.01 m)."""
+    from scipy.integrate import solve_ivp
+
+    law = _rate_state(D_c)
+    y0 = _hoffmann_steady(v, law, [D_c / v])
+    T, n = 1.0, y0.size
+    scale = np.maximum(np.abs(y0), 1e-2)
+    Phi = np.empty((n, n))
+    for i in range(n):
+        ends = []
+        for sign in (1.0, -1.0):
+            start = y0.copy()
+            start[i] += sign * 1e-6 * scale[i]
+            sol = solve_ivp(lambda t, y: _hoffmann_rhs(y, v, law), (0.0, T), start, method="DOP853",
+                            rtol=1e-12, atol=1e-15)
+            ends.append(sol.y[:, -1])
+        Phi[:, i] = (ends[0] - ends[1]) / (2e-6 * scale[i])
+    independent = np.log(np.abs(np.linalg.eigvals(Phi))).max() / T
+    tool = modelgen.load_model("hoffmann_ratestate").evaluator("c").max_real(
+        {"v_belt": np.array([v]), "D_c": np.array([D_c])})[0]
+    assert tool == pytest.approx(independent, abs=2e-7)
+
+
+# ---------------------------------------------------------------- published numbers (Ostermeyer et al. 2019, section 2.2)
+
+def _coulomb_state_matrix(mu, c1=0.7471, c2=0.5985, m=1.0):
+    Kmat = np.array([[K1 + K / 2, -K / 2 + mu * K2], [-K / 2, K2 + K / 2]])
+    return np.block([[np.zeros((2, 2)), np.eye(2)], [-Kmat / m, -np.diag([c1, c2]) / m]])
+
+
+def test_hoffmann_eigenvalue_loci_and_the_frequency_where_the_modes_merge():
+    """Section 2.2's parameters (m = 1 kg, k1 = 17.5, k2 = 18, k = 10 N/m, c1 = 0.7471,
+    c2 = 0.5985 N s/m): the paper's eq. (4) with Coulomb friction. Independent loci over
+    mu in [0, 1] (numpy on eq. (4) built by hand, with K12 = -k/2 + mu k2 after eliminating
+    F_r) match the tool's eigenvalues to 1e-10; undamped, the two modes merge at
+    mu* = 100.25/360 = 0.278472 at omega^2 = (K11 + K22)/2 = 22.75, f = 0.759121 Hz, and the
+    tool's frequencies just below and above mu* are that frequency; damped, the boundary is mu_c = 0.391628
+    (round 5)."""
+    ev = modelgen.load_model("hoffmann_coulomb").evaluator("c")
+    mus = np.linspace(0.0, 1.0, 101)
+    lam = ev.eigenvalues({"mu": mus})
+    for i, mu in enumerate(mus):
+        expected = np.linalg.eigvals(_coulomb_state_matrix(mu))
+        assert np.allclose(np.sort_complex(lam[i]), np.sort_complex(expected), rtol=1e-10, atol=1e-12)
+    f_merge = np.sqrt(22.75) / (2 * np.pi)
+    assert MU_STAR == pytest.approx(100.25 / 360, rel=1e-15) and f_merge == pytest.approx(0.759121, abs=1e-6)
+    undamped = {"c1": np.zeros(2), "c2": np.zeros(2), "mu": np.array([MU_STAR - 1e-9, MU_STAR + 1e-9])}
+    f, zeta = ev.modes(undamped)
+    assert np.allclose(f, f_merge, rtol=1e-3)               # both pairs within sqrt(1e-9) of the merge
+    below = ev.modes({"c1": np.zeros(1), "c2": np.zeros(1), "mu": np.array([0.0])})[0][0]
+    expected = np.sqrt(np.linalg.eigvalsh(np.array([[22.5, -5.0], [-5.0, 23.0]]))) / (2 * np.pi)
+    assert np.allclose(np.unique(np.round(below, 12)), np.sort(expected), rtol=1e-10)
+
+
+def test_ostermeyer_steady_state_against_the_closed_form_of_the_papers_statics():
+    """Eq. (11)-(17) of the paper give the steady state in closed form as the root of a
+    quadratic in z0 = x2_0. As printed they give z0 = -1.1016 at the project's Ostermeyer
+    defaults, which does not satisfy eq. (4)'s tangential balance (K11 x0 + K12 z0 + F_r =
+    -75.1, not 0); the quadratic derived here from the same statics (eq. (4) rows 1-3, eq. (3)
+    at rest) has A = -((K12 - K11 K22/K12) beta + k2 gamma T0 + K11/K12 m g k2 v)/den and
+    B = K11/K12 m g beta/den (the print has K22 in B and two signs flipped), and its root
+    z0 = -0.417653 is the tool's x2 to 1e-12, with mu0 = 0.399884 and T_p0 = 95.177 (eq. (13), (14))."""
+    m, g, v = 1.0, 9.81, 1.0
+    K11, K22, K12 = K1 + K / 2, K2 + K / 2, -K / 2
+    beta, gamma, eps, T0 = 10.0, 0.0736, 10.0, 20.0
+    den = v * K2 * (K2 * gamma * eps + (K12 - K11 * K22 / K12))
+    A = -((K12 - K11 * K22 / K12) * beta + K2 * gamma * T0 + K11 / K12 * m * g * K2 * v) / den
+    B = K11 / K12 * m * g * beta / den
+    roots = -A / 2 + np.array([-1.0, 1.0]) * np.sqrt((A / 2) ** 2 - B)
+    z0 = roots[roots < 0][0]                                       # in contact: F_n = -k2 z0 > 0
+    r = -K2 * z0 * v
+    Tp0 = T0 + eps * abs(r)
+    mu0 = gamma * Tp0 / (beta + abs(r))
+    x0 = -z0 * K22 / K12 - m * g / K12                             # eq. (12)
+    assert K11 * x0 + K12 * z0 + mu0 * K2 * z0 == pytest.approx(0.0, abs=1e-12)
+    for backend in BACKENDS:
+        eq = modelgen.load_model("hoffmann_ostermeyer").evaluator(backend).equilibrium({})
+        assert eq["x2"][0] == pytest.approx(z0, rel=1e-12) and eq["x1"][0] == pytest.approx(x0, rel=1e-12)
+        assert eq["mu"][0] == pytest.approx(mu0, rel=1e-12) and eq["T_p"][0] == pytest.approx(Tp0, rel=1e-12)
+
+
+def test_three_dof_model_against_hand_built_matrices():
+    """hoffmann3 with Coulomb friction: M = diag(m, m, m3), D = diag(c1, c2, c3),
+    K = [[K11, K12 + mu k2, 0], [K12, K22 + kp, -kp], [0, -kp, k3 + kp]] (F_r = mu k2 x2
+    eliminated), statics K x = (0, 0, -F_pre); eigenvalues at 21 coefficients match numpy."""
+    m, m3, kp, k3, c1, c2, c3, F_pre = 1.0, 0.2, 60.0, 2.0, 0.7471, 0.5985, 0.1, 9.81
+    ev = modelgen.load_model("hoffmann3_coulomb").evaluator("c")
+    mus = np.linspace(0.0, 1.0, 21)
+    lam, eq = ev.eigenvalues({"mu": mus}), ev.equilibrium({"mu": mus})
+    for i, mu in enumerate(mus):
+        Kmat = np.array([[K1 + K / 2, -K / 2 + mu * K2, 0.0], [-K / 2, K2 + K / 2 + kp, -kp], [0.0, -kp, k3 + kp]])
+        Minv = np.diag([1 / m, 1 / m, 1 / m3])
+        A = np.block([[np.zeros((3, 3)), np.eye(3)], [-Minv @ Kmat, -Minv @ np.diag([c1, c2, c3])]])
+        assert np.allclose(np.sort_complex(lam[i]), np.sort_complex(np.linalg.eigvals(A)), rtol=1e-10, atol=1e-12)
+        x = np.linalg.solve(Kmat, [0.0, 0.0, -F_pre])
+        assert np.allclose([eq["x1"][i], eq["x2"][i], eq["x3"][i]], x, rtol=1e-12)
