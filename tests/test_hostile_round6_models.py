@@ -330,7 +330,7 @@ def test_rate_and_state_linearisation_against_the_flow_map_of_an_own_integration
     assert tool == pytest.approx(independent, abs=2e-7)
 
 
-# ---------------------------------------------------------------- published numbers (Ostermeyer et al. 2019, section 2.2)
+# ------------------------------------------------ published numbers (Ostermeyer et al. 2019, section 2.2)
 
 def _coulomb_state_matrix(mu, c1=0.7471, c2=0.5985, m=1.0):
     Kmat = np.array([[K1 + K / 2, -K / 2 + mu * K2], [-K / 2, K2 + K / 2]])
