@@ -29,6 +29,7 @@ from ..errors import UserError
 from ..evaluator import Evaluator, modal_data
 from .cea import CEAOptions, CEAResult, solve_region
 from .spec import check_region
+from .stability import decisive_max_real
 
 
 def resolve_region(region, default):
@@ -141,9 +142,17 @@ class SparseEvaluator(MatrixEvaluator):
         """Eigenvalues in the region per set (list of complex 1-D arrays, descending real part)."""
         return [r.eigenvalues for r in self.solve(params, region, executor=executor)]
 
-    def max_real(self, params, region=None, executor=None) -> np.ndarray:
-        """Largest real part in the region per set (N,): -inf without eigenvalues, NaN if invalid."""
-        return max_real_of(self.eigenvalues(params, region, executor))
+    def max_real(self, params, region=None, executor=None, neutral: bool = True) -> np.ndarray:
+        """Largest real part in the region per set (N,): -inf without eigenvalues, NaN if invalid.
+
+        With ``neutral`` a marginal eigenvalue (|Re λ| within its own accuracy, ``tolerances``:
+        a rigid-body mode's λ = 0, an undamped brake below its flutter boundary) enters as minus
+        its tolerance, as in the FE study (:func:`~modelgen.fe.stability.decisive_max_real`), so
+        :meth:`is_stable` counts it stable; ``neutral=False``: the raw largest real part."""
+        results = self.solve(params, region, executor=executor)
+        if not neutral:
+            return max_real_of([r.eigenvalues for r in results])
+        return np.array([decisive_max_real(r.eigenvalues, r.tolerances) for r in results])
 
 
 def operating_values(model, P: np.ndarray) -> dict:
