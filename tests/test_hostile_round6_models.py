@@ -403,3 +403,92 @@ def test_three_dof_model_against_hand_built_matrices():
         assert np.allclose(np.sort_complex(lam[i]), np.sort_complex(np.linalg.eigvals(A)), rtol=1e-10, atol=1e-12)
         x = np.linalg.solve(Kmat, [0.0, 0.0, -F_pre])
         assert np.allclose([eq["x1"][i], eq["x2"][i], eq["x3"][i]], x, rtol=1e-12)
+
+
+# ---------------------------------------------------------------- FE matrices at the edges
+
+FE_DATA = Path(__file__).parent / "data" / "fe_hoffmann"
+
+
+def _fe_variant(folder, edit) -> Path:
+    import shutil
+
+    for item in FE_DATA.iterdir():
+        if item.is_file():
+            shutil.copy(item, folder / item.name)
+    mech = folder / "hoffmann_matrices.toml"
+    mech.write_text(edit(mech.read_text()))
+    path = folder / "hoffmann_matrix_coulomb.toml"
+    path.write_text(path.read_text().replace("../../../modelgen/models/coulomb.toml", str(MODELS / "coulomb.toml")))
+    return path
+
+
+def _fe_max_real(mu, M, D, Kmat):
+    A = np.block([[np.zeros((2, 2)), np.eye(2)], [-np.linalg.solve(M, Kmat), -np.linalg.solve(M, D)]])
+    return np.linalg.eigvals(A)
+
+
+KK = np.array([[0.5, -0.5], [-0.5, 0.5]])
+E11, E22, E12 = np.diag([1.0, 0.0]), np.diag([0.0, 1.0]), np.array([[0.0, 1.0], [0.0, 0.0]])
+
+
+def test_fe_rigid_body_mode_is_marginal_counted_stable_by_the_evaluator_as_by_the_study(tmp_path):
+    """No tangential stiffness (K = k2 E22 + mu k2 E12, F_n = m g): x1 is a rigid-body
+    coordinate, lambda = 0 exactly. The sparse evaluator's max_real returned 0.0 and is_stable
+    False ('not stable') while the FE study counts such a mode marginal (-tolerance); now
+    max_real applies the study's rule (decisive_max_real) and is_stable agrees. Independent
+    (numpy): eigenvalues {0, -c1, -c2/2 +- i sqrt(k2 - c2^2/4)}; with c1 = -0.1 the rigid
+    coordinate's second root +0.1 is unstable."""
+    path = _fe_variant(tmp_path, lambda s: s.replace('K = "k1*E11 + k2*E22 + k*Kk + mu*k2*E12"',
+                                                     'K = "k2*E22 + mu*k2*E12"')
+                       .replace('value = "k2*m*g/(K22 - K21*(K12 + mu*k2)/K11)"', 'value = "m*g"'))
+    ev = modelgen.load_model(path).evaluator()
+    p = {"mu": np.array([0.2, 0.4, 0.2]), "c1": np.array([0.7471, 0.0, -0.1])}
+    for i in range(3):
+        lam = _fe_max_real(0, np.eye(2), np.diag([p["c1"][i], 0.5985]), 18.0 * E22 + p["mu"][i] * 18.0 * E12)
+        assert np.allclose(np.sort_complex(ev.eigenvalues({k: v[i:i + 1] for k, v in p.items()})[0]),
+                           np.sort_complex(lam), atol=1e-12)
+    assert ev.max_real(p, neutral=False).tolist()[:2] == [0.0, 0.0]
+    assert ev.is_stable(p).tolist() == [True, True, False]
+    assert ev.max_real(p)[2] == pytest.approx(0.1, rel=1e-12)
+
+
+@pytest.mark.parametrize("name, edit, build", [
+    ("asymmetric damping", lambda s: s.replace('D = "c1*E11 + c2*E22"', 'D = "c1*E11 + c2*E22 + 0.3*E12"'),
+     lambda mu: (np.eye(2), np.diag([0.7471, 0.5985]) + 0.3 * E12, None)),
+    ("friction stiffness with the opposite sign", lambda s: s.replace("+ mu*k2*E12", "- mu*k2*E12"),
+     lambda mu: (np.eye(2), np.diag([0.7471, 0.5985]), 17.5 * E11 + 18.0 * E22 + 10.0 * KK - mu * 18.0 * E12)),
+])
+def test_fe_matrices_at_the_edges_give_the_independent_eigenvalues(tmp_path, name, edit, build):
+    """A damping matrix that is not symmetric is taken as written (not symmetrised); a
+    friction stiffness given with the opposite sign (the force moved to the left-hand side
+    twice) is NOT caught: the model is read as written and never flutters (max Re -0.335 at
+    mu = 0.2 ... 0.6, where the right sign gives +0.012 at 0.4). docs/fe.md states the sign
+    (K carries -mu0 dg/dx); both agree with numpy on the hand-built matrices."""
+    ev = modelgen.load_model(_fe_variant(tmp_path, edit)).evaluator()
+    for mu in (0.2, 0.4, 0.6):
+        M, D, Kmat = build(mu)
+        if Kmat is None:
+            Kmat = 17.5 * E11 + 18.0 * E22 + 10.0 * KK + mu * 18.0 * E12
+        expected = _fe_max_real(mu, M, D, Kmat)
+        lam = ev.eigenvalues({"mu": np.array([mu])})[0]
+        assert np.allclose(np.sort_complex(lam), np.sort_complex(expected), rtol=1e-10, atol=1e-12), name
+
+
+@pytest.mark.parametrize("s", [1.3e-3 * 2 * np.pi / 4.77, 1e6 * 2 * np.pi / 4.77])
+def test_fe_model_in_time_units_that_make_1e_3_or_1e6_hz(tmp_path, s):
+    """Stiffnesses times s^2 and dampers times s scale every eigenvalue by s (a change of the
+    time unit): frequencies of 1e-3 Hz and 1e6 Hz. The tool's eigenvalues (region scaled with
+    them) are s times the unscaled numpy eigenvalues to 1e-10 relative."""
+    path = _fe_variant(tmp_path, lambda t: t)
+    defaults = "".join(f"{name} = {value * s ** 2!r}\n" for name, value in (("k1", 17.5), ("k2", 18.0), ("k", 10.0)))
+    defaults += "".join(f"{name} = {value * s!r}\n" for name, value in (("c1", 0.7471), ("c2", 0.5985)))
+    path.write_text(path.read_text() + "\n[defaults]\n" + defaults)
+    ev = modelgen.load_model(path).evaluator()
+    for mu in (0.2, 0.4):
+        expected = s * _fe_max_real(mu, np.eye(2), np.diag([0.7471, 0.5985]),
+                                    17.5 * E11 + 18.0 * E22 + 10.0 * KK + mu * 18.0 * E12)
+        lam = ev.eigenvalues({"mu": np.array([mu])}, region=(-1000 * s, 1000 * s, -1000 * s, 1000 * s))[0]
+        assert np.allclose(np.sort_complex(lam), np.sort_complex(expected), rtol=1e-10, atol=1e-13 * s)
+        f = np.abs(expected.imag).max() / (2 * np.pi)
+        assert 0.5e-3 < f < 2e-3 or 0.5e6 < f < 2e6
