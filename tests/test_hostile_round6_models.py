@@ -228,17 +228,21 @@ def test_a_set_whose_mass_is_not_positive_is_invalid_with_the_reason_not_a_verdi
 def test_a_free_body_or_a_spring_less_sliding_mass_is_refused_at_load_naming_the_coordinate(tmp_path, capsys):
     """A rigid-body coordinate (no stiffness, no load: its steady position is not determined)
     and a sliding mass without a spring (the friction force accelerates it: no steady state)
-    are refused at load in one line naming the coordinate's force; a zero mass names the mass."""
+    are refused at load in one line naming the coordinate's force; a zero mass names the mass,
+    and a force divided by a parameter whose default is 0 names the force."""
     cases = {
         "free": ONE_DOF.replace("[contact]", '[coordinates.x3]\nunit = "m"\ndescription = "free body"\n'
                                 'mass = "m"\nforce = "-c*dot(x3)"\n\n[contact]'),
         "springless": ONE_DOF.replace("kx = { default = 20.0", "kx = { default = 0.0"),
         "massless": ONE_DOF.replace('mass = "m"', 'mass = "0"'),
+        "divides by a zero default": ONE_DOF.replace("- F_r\"", "- F_r/q\"").replace(
+            "v_belt = { default", 'q = { default = 0.0, unit = "-", description = "divisor" }\nv_belt = { default'),
     }
     shown = {"free": ("coordinates.x3.force", "not determined"), "springless": ("coordinates.x1.force", "not finite"),
-             "massless": ("coordinates.x1.mass", "must be positive")}
+             "massless": ("coordinates.x1.mass", "must be positive"),
+             "divides by a zero default": ("coordinates.x1.force", "not finite")}
     for name, text in cases.items():
-        folder = tmp_path / name
+        folder = tmp_path / name.replace(" ", "_")
         folder.mkdir()
         (folder / "one_dof.toml").write_text(text)
         path = folder / "one.toml"
@@ -492,3 +496,46 @@ def test_fe_model_in_time_units_that_make_1e_3_or_1e6_hz(tmp_path, s):
         assert np.allclose(np.sort_complex(lam), np.sort_complex(expected), rtol=1e-10, atol=1e-13 * s)
         f = np.abs(expected.imag).max() / (2 * np.pi)
         assert 0.5e-3 < f < 2e-3 or 0.5e6 < f < 2e6
+
+
+def _ostermeyer(alpha=0.1, beta=10.0, gamma=0.0736, delta=0.5, epsilon=10.0, T0=20.0):
+    def law(states, F_n, v_r):
+        mu, T = states
+        r = abs(F_n * v_r)
+        return mu, np.array([-alpha * ((beta + r) * mu - gamma * T), -delta * (T - T0 - epsilon * r)])
+    return law
+
+
+def _fd_eigenvalues(v, law, states0):
+    """Eigenvalues of a central-difference Jacobian of the independent nonlinear model."""
+    y0 = _hoffmann_steady(v, law, states0)
+    n = y0.size
+    J = np.empty((n, n))
+    for i in range(n):
+        h = 1e-6 * max(abs(y0[i]), 1e-3)
+        e = np.zeros(n)
+        e[i] = h
+        J[:, i] = (_hoffmann_rhs(y0 + e, v, law) - _hoffmann_rhs(y0 - e, v, law)) / (2 * h)
+    return np.linalg.eigvals(J)
+
+
+@pytest.mark.parametrize("model, params, law, states0", [
+    ("hoffmann_ratestate", {"D_c": 1e-6}, _rate_state(1e-6), [1e-6]),      # state time constant 1e-6 s
+    ("hoffmann_ratestate", {"D_c": 1e6}, _rate_state(1e6), [1e6]),         # ... 1e6 s
+    ("hoffmann_ostermeyer", {"delta": 1e6}, _ostermeyer(delta=1e6), [0.4, 95.0]),
+    ("hoffmann_ostermeyer", {"delta": 1e-6}, _ostermeyer(delta=1e-6), [0.4, 95.0]),
+    ("hoffmann_ostermeyer", {"alpha": 1e4}, _ostermeyer(alpha=1e4), [0.4, 95.0]),
+])
+def test_stiff_laws_give_the_eigenvalues_of_an_independent_jacobian(model, params, law, states0):
+    """Laws whose state relaxes in 1e-6 s or 1e6 s (rate-and-state D_c/v, Ostermeyer 1/delta,
+    1/(alpha (beta + r))): every eigenvalue, from -1e6 to -1e-6 1/s, matches a finite-
+    difference Jacobian of the independent nonlinear model to 1e-6 of its magnitude (plus
+    1e-7 1/s), and max Re to 1e-5 relative or 1e-7 1/s (the differences' own accuracy: at
+    alpha = 1e4 the fast state's -1.7e5 1/s leaves 2e-7 in the slow modes; rate-and-state at
+    D_c = 1e6: the slow state's -v/D_c = -1e-6 is the largest)."""
+    expected = np.sort_complex(_fd_eigenvalues(1.0, law, states0))
+    ev = modelgen.load_model(model).evaluator("c")
+    lam = np.sort_complex(ev.eigenvalues({k: np.array([v]) for k, v in params.items()})[0])
+    assert np.all(np.abs(lam - expected) <= 1e-6 * np.abs(expected) + 1e-7)
+    assert ev.max_real({k: np.array([v]) for k, v in params.items()})[0] == pytest.approx(
+        expected.real.max(), rel=1e-5, abs=1e-7)
