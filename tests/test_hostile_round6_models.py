@@ -457,26 +457,36 @@ def test_fe_rigid_body_mode_is_marginal_counted_stable_by_the_evaluator_as_by_th
     assert ev.max_real(p)[2] == pytest.approx(0.1, rel=1e-12)
 
 
-@pytest.mark.parametrize("name, edit, build", [
-    ("asymmetric damping", lambda s: s.replace('D = "c1*E11 + c2*E22"', 'D = "c1*E11 + c2*E22 + 0.3*E12"'),
-     lambda mu: (np.eye(2), np.diag([0.7471, 0.5985]) + 0.3 * E12, None)),
-    ("friction stiffness with the opposite sign", lambda s: s.replace("+ mu*k2*E12", "- mu*k2*E12"),
-     lambda mu: (np.eye(2), np.diag([0.7471, 0.5985]), 17.5 * E11 + 18.0 * E22 + 10.0 * KK - mu * 18.0 * E12)),
-])
-def test_fe_matrices_at_the_edges_give_the_independent_eigenvalues(tmp_path, name, edit, build):
-    """A damping matrix that is not symmetric is taken as written (not symmetrised); a
-    friction stiffness given with the opposite sign (the force moved to the left-hand side
-    twice) is NOT caught: the model is read as written and never flutters (max Re -0.335 at
-    mu = 0.2 ... 0.6, where the right sign gives +0.012 at 0.4). docs/fe.md states the sign
-    (K carries -mu0 dg/dx); both agree with numpy on the hand-built matrices."""
-    ev = modelgen.load_model(_fe_variant(tmp_path, edit)).evaluator()
+def test_fe_asymmetric_damping_gives_the_independent_eigenvalues(tmp_path):
+    """A damping matrix that is not symmetric (D + 0.3 E12) is taken as written (not
+    symmetrised): the eigenvalues match numpy on the hand-built matrices at three mu."""
+    ev = modelgen.load_model(_fe_variant(tmp_path, lambda s: s.replace('D = "c1*E11 + c2*E22"',
+                                                                       'D = "c1*E11 + c2*E22 + 0.3*E12"'))).evaluator()
     for mu in (0.2, 0.4, 0.6):
-        M, D, Kmat = build(mu)
-        if Kmat is None:
-            Kmat = 17.5 * E11 + 18.0 * E22 + 10.0 * KK + mu * 18.0 * E12
-        expected = _fe_max_real(mu, M, D, Kmat)
+        expected = _fe_max_real(mu, np.eye(2), np.diag([0.7471, 0.5985]) + 0.3 * E12,
+                                17.5 * E11 + 18.0 * E22 + 10.0 * KK + mu * 18.0 * E12)
         lam = ev.eigenvalues({"mu": np.array([mu])})[0]
-        assert np.allclose(np.sort_complex(lam), np.sort_complex(expected), rtol=1e-10, atol=1e-12), name
+        assert np.allclose(np.sort_complex(lam), np.sort_complex(expected), rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("composed", ["hoffmann_matrix_coulomb.toml", "hoffmann_matrix_ostermeyer.toml"])
+def test_fe_friction_stiffness_with_the_opposite_sign_is_refused_naming_the_assembly(tmp_path, capsys, composed):
+    """The friction force f = mu*F_n*t1 with dF_n = -k2 e2.x gives the circulatory stiffness
+    K = ... - mu dg/dx = ... + mu*k2*E12. Written with the opposite sign (- mu*k2*E12) the
+    file was read as written and the brake never fluttered (numpy on those matrices: max Re
+    -0.3348, -0.3351, -0.3353 at mu = 0.2, 0.4, 0.6, against -0.3325, +0.0120, +0.2261 with the
+    right sign): now refused at load, one line naming the file and assembly.K, exit 2."""
+    flipped = [_fe_max_real(mu, np.eye(2), np.diag([0.7471, 0.5985]),
+                            17.5 * E11 + 18.0 * E22 + 10.0 * KK - mu * 18.0 * E12).real.max() for mu in (0.2, 0.4, 0.6)]
+    assert max(flipped) < -0.33
+    path = _fe_variant(tmp_path, lambda s: s.replace("+ mu*k2*E12", "- mu*k2*E12"))
+    target = tmp_path / composed
+    target.write_text(target.read_text().replace("../../../modelgen/models/", str(MODELS) + "/"))
+    assert main(["cea", str(target)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert "hoffmann_matrices.toml" in err and "'assembly.K'" in err and "sign is flipped" in err
+    assert path.exists()
 
 
 @pytest.mark.parametrize("s", [1.3e-3 * 2 * np.pi / 4.77, 1e6 * 2 * np.pi / 4.77])

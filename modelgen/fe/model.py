@@ -109,6 +109,9 @@ def _check_default_coefficient(spec, system) -> None:
     value = float(mu[0])
     lo, hi = spec.law.fit.ranges.get(COEFFICIENT_KEY, COEFFICIENT_RANGE)
     if np.isfinite(value) and lo <= value <= hi:
+        from .friction_sign import check_friction_sign
+
+        check_friction_sign(spec, system, value)
         return
     raise ModelFileError(f"key 'law.coefficient': the steady coefficient of friction is {value:.6g} at the operating "
                          f"point of matrix model {spec.name!r} at the default parameters, outside [{lo:g}, {hi:g}] "
