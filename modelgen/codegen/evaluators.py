@@ -266,15 +266,15 @@ class GeneratedEvaluator(Evaluator):
         passes) may be marginal: only those have their eigenvalues computed, and a marginal
         one is stable (an undamped brake below its flutter boundary, max Re +-3e-16).
         """
-        stable = self._masked(params, self._is_stable_of, False)
-        maybe = np.flatnonzero(~stable)
+        p, why = self._checked(params)
+        stable = self._is_stable_of(p) & (why == "")
+        maybe = np.flatnonzero(~stable & (why == ""))
         if maybe.size:
-            P = self.parameter_array(params)
-            P = np.broadcast_to(P, (P.shape[0], stable.size))[:, maybe]
-            sub = dict(zip(self.parameter_names, P))
-            near = numeric.hurwitz_stable(numeric.shifted(self.char_poly(sub), -self._neutral_screen()))
+            q = np.ascontiguousarray(np.broadcast_to(p, (p.shape[0], stable.size))[:, maybe])
+            poly = self._set_major("char_poly", q, (self.n_finite + 1,))
+            near = numeric.hurwitz_stable(numeric.shifted(poly, -self._neutral_screen()))
             if near.any():
-                sub = {name: values[near] for name, values in sub.items()}
+                sub = dict(zip(self.parameter_names, q[:, near]))
                 with np.errstate(invalid="ignore"):
                     stable[maybe[near]] = self.max_real(sub) < 0
         return stable
