@@ -549,3 +549,49 @@ def test_stiff_laws_give_the_eigenvalues_of_an_independent_jacobian(model, param
     assert np.all(np.abs(lam - expected) <= 1e-6 * np.abs(expected) + 1e-7)
     assert ev.max_real({k: np.array([v]) for k, v in params.items()})[0] == pytest.approx(
         expected.real.max(), rel=1e-5, abs=1e-7)
+
+
+def _five_dof_text() -> str:
+    text = (MODELS / "hoffmann.toml").read_text().replace('name = "hoffmann"', 'name = "hoffmann5"')
+    text = text.replace('force = "-(c1*dot(x1) + K11*x1 + K12*x2) - F_r"',
+                        'force = "-(c1*dot(x1) + K11*x1 + K12*x2) - ka*(x1 - x3) - F_r"')
+    text = text.replace("[definitions]", 'ma = { default = 0.3, unit = "kg", description = "chain mass" }\n'
+                        'ka = { default = 7.0, unit = "N/m", description = "chain spring" }\n'
+                        'kg = { default = 3.0, unit = "N/m", description = "chain ground spring" }\n'
+                        'ca = { default = 0.05, unit = "N s/m", description = "chain damper" }\n\n[definitions]')
+    chain = {"x3": "- ka*(x3 - x1) - ka*(x3 - x4)", "x4": "- ka*(x4 - x3) - ka*(x4 - x5)", "x5": "- ka*(x5 - x4)"}
+    blocks = "".join(f'[coordinates.{name}]\nunit = "m"\ndescription = "chain mass {name}"\nmass = "ma"\n'
+                     f'force = "-(ca*dot({name}) + kg*{name}) {springs}"\n\n' for name, springs in chain.items())
+    return text.replace("[contact]", blocks + "[contact]")
+
+
+@pytest.mark.slow
+def test_a_five_dof_mechanics_against_hand_built_matrices(tmp_path):
+    """The Hoffmann brake with a three-mass chain (ma, ka, kg, ca) hung on x1: 5 DOF, 10
+    finite eigenvalues. Hand-built M = diag(m, m, ma, ma, ma), D = diag(c1, c2, ca, ca, ca),
+    K with K12 = -k/2 + mu k2 (F_r = mu k2 x2 eliminated) and the chain's springs; eigenvalues
+    at 11 coefficients and the statics K x = (0, -m g, 0, 0, 0) match numpy. Slow (12 s on a
+    cold cache: a new model's derivation and C build)."""
+    (tmp_path / "hoffmann5.toml").write_text(_five_dof_text())
+    path = tmp_path / "m5.toml"
+    path.write_text(f'[model]\nname = "hoffmann5_coulomb"\nmechanics = "hoffmann5.toml"\n'
+                    f'friction = "{MODELS / "coulomb.toml"}"\n')
+    ma, ka, kg, ca = 0.3, 7.0, 3.0, 0.05
+    Mm = np.diag([1.0, 1.0, ma, ma, ma])
+    Dm = np.diag([0.7471, 0.5985, ca, ca, ca])
+    mus = np.linspace(0.0, 1.0, 11)
+    for backend in ("numpy", "c"):
+        ev = modelgen.load_model(path).evaluator(backend)
+        lam, eq = ev.eigenvalues({"mu": mus}), ev.equilibrium({"mu": mus})
+        assert lam.shape == (11, 10)
+        for i, mu in enumerate(mus):
+            Kmat = np.zeros((5, 5))
+            Kmat[:2, :2] = [[K1 + K / 2 + ka, -K / 2 + mu * K2], [-K / 2, K2 + K / 2]]
+            for a, b in ((0, 2), (2, 3), (3, 4)):
+                Kmat[[a, b, a, b], [a, b, b, a]] += [ka if a else 0.0, ka, -ka, -ka]
+            Kmat[[2, 3, 4], [2, 3, 4]] += kg
+            A = np.block([[np.zeros((5, 5)), np.eye(5)], [-np.linalg.solve(Mm, Kmat), -np.linalg.solve(Mm, Dm)]])
+            assert np.allclose(np.sort_complex(lam[i]), np.sort_complex(np.linalg.eigvals(A)), rtol=1e-10,
+                               atol=1e-12), (backend, mu)
+            x = np.linalg.solve(Kmat, [0.0, -9.81, 0.0, 0.0, 0.0])
+            assert np.allclose([eq[f"x{j}"][i] for j in (1, 2, 3, 4, 5)], x, rtol=1e-11)
