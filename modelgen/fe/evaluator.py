@@ -29,7 +29,6 @@ from ..errors import UserError
 from ..evaluator import Evaluator, modal_data
 from .cea import CEAOptions, CEAResult, solve_region
 from .spec import check_region
-from .stability import decisive_max_real
 
 
 def resolve_region(region, default):
@@ -147,7 +146,7 @@ class SparseEvaluator(MatrixEvaluator):
 
         With ``neutral`` a marginal eigenvalue (|Re λ| within its own accuracy, ``tolerances``:
         a rigid-body mode's λ = 0, an undamped brake below its flutter boundary) enters as minus
-        its tolerance, as in the FE study (:func:`~modelgen.fe.stability.decisive_max_real`), so
+        its tolerance, as in the FE study (:func:`decisive_max_real`), so
         :meth:`is_stable` counts it stable; ``neutral=False``: the raw largest real part."""
         results = self.solve(params, region, executor=executor)
         if not neutral:
@@ -173,6 +172,20 @@ def max_real_of(eigenvalues: list[np.ndarray]) -> np.ndarray:
     """Max real part per set: -inf for an empty array, NaN for an invalid set."""
     return np.array([np.nan if lam.size and np.isnan(lam.real).any() else
                      (float(lam.real.max()) if lam.size else -np.inf) for lam in eigenvalues])
+
+
+def decisive_max_real(lam: np.ndarray, tolerance) -> float:
+    """Max Re λ that decides stability: a marginal eigenvalue enters as ``-tolerance``
+    (never unstable: counted apart), the others with their real part; ``-inf`` without
+    eigenvalues, NaN for an invalid set."""
+    lam = np.asarray(lam, dtype=complex).reshape(-1)
+    if not lam.size:
+        return -np.inf
+    if np.isnan(lam.real).any():
+        return float("nan")
+    tol = np.broadcast_to(np.asarray(tolerance, dtype=float), lam.shape)
+    marginal = np.abs(lam.real) <= tol
+    return float(np.max(np.where(marginal, -tol, lam.real)))
 
 
 def reentrant_arpack() -> bool:

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import UserError
+from .evaluator import decisive_max_real  # noqa: F401  (defined beside max_real_of; used by the study)
 
 
 #: verdicts of single eigenvalues (:func:`classify`)
@@ -55,20 +56,6 @@ def verdict(lam: np.ndarray, tolerance) -> str:
         if kind in kinds:
             return kind
     return STABLE
-
-
-def decisive_max_real(lam: np.ndarray, tolerance) -> float:
-    """Max Re λ that decides stability: a marginal eigenvalue enters as ``-tolerance``
-    (never unstable: counted apart), the others with their real part; ``-inf`` without
-    eigenvalues, NaN for an invalid set."""
-    lam = np.asarray(lam, dtype=complex).reshape(-1)
-    if not lam.size:
-        return -np.inf
-    if np.isnan(lam.real).any():
-        return float("nan")
-    tol = np.broadcast_to(np.asarray(tolerance, dtype=float), lam.shape)
-    marginal = np.abs(lam.real) <= tol
-    return float(np.max(np.where(marginal, -tol, lam.real)))
 
 
 @dataclass
