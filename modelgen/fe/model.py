@@ -109,6 +109,9 @@ def _check_default_coefficient(spec, system) -> None:
     value = float(mu[0])
     lo, hi = spec.law.fit.ranges.get(COEFFICIENT_KEY, COEFFICIENT_RANGE)
     if np.isfinite(value) and lo <= value <= hi:
+        from .friction_sign import check_friction_sign
+
+        check_friction_sign(spec, system, value)
         return
     overrides = ", ".join(f"{k} = {v:g}" for k, v in getattr(spec, "overrides", {}).items())
     taken = f" (with the [defaults] of {spec.path}: {overrides})" if overrides else ""
