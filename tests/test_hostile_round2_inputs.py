@@ -165,7 +165,11 @@ def test_bounds_hold_every_fitted_coefficient_and_flag_the_bound(tmp_path, data,
     assert (free_means < lo).any() and (free_means > lo).any()   # the bound binds for some applications
     rows = _fit(tmp_path, data, f"bounds = {{mu = [{lo}, {hi}]}}")
     mu = np.array([float(r["mu"]) for r in rows])
-    assert np.allclose(mu, np.clip(free_means, lo, hi), rtol=0, atol=1e-12)
+    clipped = free_means < lo
+    # inside: the free estimate; on the bound: not a value the data determine (NaN, flagged)
+    assert np.allclose(mu[~clipped], free_means[~clipped], rtol=0, atol=1e-12) and np.isnan(mu[clipped]).all()
+    assert [r["status"] for r in rows] == ["non-identifiable" if c else "ok" for c in clipped]
+    assert all("on its lower [fit] bound 0.397: a boundary solution" in r["reason"] for r, c in zip(rows, clipped) if c)
     assert [r["at_bound"] for r in rows] == [f"mu={lo:g} (lower bound)" if m < lo else "" for m in free_means]
 
 

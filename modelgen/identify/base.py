@@ -566,15 +566,63 @@ class Estimator:
 
 
 def flag_bounds(est: Estimator) -> None:
-    """Diagnostics ``at_bound``: the parameters whose estimate sits on a ``[fit] bounds`` end
-    (the fit is the constrained optimum there; the data alone would go further)."""
-    notes = []
+    """Diagnostics ``at_bound``, and the one rule for every strategy with ``[fit] bounds``
+    (output error, algebraic least squares, the trend fit, equation error's bounded refit, a
+    bare coefficient clipped into its bounds, the shared fit): an estimate on a bound's end,
+    or within its own standard error of it, is not a value the data determine — the fit is
+    the constrained optimum there (the data alone would go further), no interval symmetric
+    about it holds, and the other parameters are conditional on it. Such a fit is not
+    ``ok``: every fitted parameter is NaN (``at_bound`` keeps where it stopped), the fit
+    ``non-identifiable`` with the reason (:func:`bound_reason`), and where the study pools
+    the application borrows its parameters from the procedure's population — as a parameter
+    whose interval is unbounded (:mod:`.intervals`). A fit already ``inadmissible`` or
+    ``failed`` keeps its status; ``at_bound`` is noted."""
+    hits = bound_hits(est)
+    if not hits:
+        return
+    est.diagnostics_["at_bound"] = "; ".join(f"{p}={end:g} ({label} bound)" if v == end else
+                                             f"{p}={v:g} (within 1 se of the {label} bound {end:g})"
+                                             for p, end, label, v in hits)
+    if est.status_ not in ("ok", "non-identifiable"):
+        return
+    fitted = [p for p in est.law.params if p not in est.law.fixed]
+    est.params_ = {**est.params_, **{p: float("nan") for p in fitted}}
+    if est.covariance_ is not None:
+        cov = np.array(est.covariance_, dtype=np.float64)
+        index = [est.law.params.index(p) for p in fitted]
+        cov[index, :] = np.nan
+        cov[:, index] = np.nan
+        est.covariance_ = cov
+    reason = bound_reason(hits)
+    est.reason_ = f"{est.reason_}; {reason}" if est.status_ == "non-identifiable" and est.reason_ else reason
+    est.status_ = "non-identifiable"
+
+
+def bound_hits(est: Estimator) -> list[tuple]:
+    """The fitted parameters on (or within one standard error of) an end of their ``[fit]
+    bounds``: (name, end, "lower"/"upper", value) each (value = end when on it); the standard error from the
+    estimator's covariance (a shared parameter's ``se_shared_<p>``), 0 where it has none."""
+    cov = est.covariance_
+    hits = []
     for p, (lo, hi) in est.law.bounds.items():
         v = est.params_.get(p, np.nan)
         if p in est.law.fixed or not np.isfinite(v):
             continue
+        i = est.law.params.index(p)
+        se = float(est.diagnostics_.get(f"se_shared_{p}", np.sqrt(abs(cov[i, i])) if cov is not None else 0.0))
+        se = se if np.isfinite(se) else 0.0
         for end, label in ((lo, "lower"), (hi, "upper")):
-            if abs(v - end) <= 1e-9 * max(1.0, abs(end)):
-                notes.append(f"{p}={end:g} ({label} bound)")
-    if notes:
-        est.diagnostics_["at_bound"] = "; ".join(notes)
+            on = abs(v - end) <= 1e-9 * max(1.0, abs(end))
+            if np.isfinite(end) and (on or abs(v - end) <= se):
+                hits.append((p, float(end), label, float(end) if on else float(v)))
+                break
+    return hits
+
+
+def bound_reason(hits: list[tuple]) -> str:
+    """The sentence of :func:`flag_bounds`."""
+    parts = [f"{p} = {v:.4g} on its {label} [fit] bound {end:g}" if v == end else
+             f"{p} = {v:.4g} within one standard error of its {label} [fit] bound {end:g}" for p, end, label, v in hits]
+    return (f"{', '.join(parts)}: a boundary solution, not a value the data determine (the data alone would go "
+            "further; the other parameters are conditional on it and no interval about it holds): check the "
+            "data's units and sampling, or widen the bound")

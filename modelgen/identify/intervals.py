@@ -32,7 +32,9 @@ estimates with Gaussian error. Each strategy's interval is built where that hold
   was measured on the calibration table and is not better (docs/identification.md).
 
 A parameter that is not determined (NaN) has a NaN interval, an unbounded one
-``(−inf, inf)``, a fixed one ``(p, p)``.
+``(−inf, inf)``, a fixed one ``(p, p)``. An estimate on (or within its standard error of) a
+``[fit]`` bound gets none: the fit is a boundary solution and is reported as not determined
+(:func:`.base.flag_bounds`), as an unbounded interval makes a parameter.
 """
 
 from __future__ import annotations
