@@ -153,19 +153,32 @@ class CasadiLaw:
         return np.asarray(self._initial(p, z, xm, u0), dtype=np.float64).ravel()
 
     # ------------------------------------------------------------------ trajectories
-    def _step(self):
+    def _step(self, substeps: int = 1):
+        """One interval: ``substeps`` RK4 steps of ``dt / substeps``, the inputs linear
+        between the interval's ends (held at its start with a ``zoh`` hold)."""
         x = ca.SX.sym("x", self.n_x)
         u01 = ca.SX.sym("u01", 2 * self.n_u)
         p = ca.SX.sym("p", self.n_p)
         dt = ca.SX.sym("dt")
-        ua, um, ub = _hold.rk4_stages(u01[:self.n_u], u01[self.n_u:], INPUT_HOLD)
-        k1 = self.rate(x, ua, p)
-        k2 = self.rate(x + 0.5 * dt * k1, um, p)
-        k3 = self.rate(x + 0.5 * dt * k2, um, p)
-        k4 = self.rate(x + dt * k3, ub, p)
-        return ca.Function("step", [x, u01, p, dt], [x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)])
+        u0, u1 = u01[:self.n_u], u01[self.n_u:]
+        h, y = dt / substeps, x
 
-    def residual_function(self, n: int, varying: bool = False, means: bool = False) -> ca.Function:
+        def at(f):       # the inputs at a fraction f of the interval (the ends exactly)
+            return u0 if f == 0 else u1 if f == 1 else u0 + (u1 - u0) * f
+
+        for j in range(substeps):
+            ua, um, ub = _hold.rk4_stages(at(j / substeps), at((j + 1) / substeps), INPUT_HOLD)
+            if INPUT_HOLD == "zoh":
+                ua = um = ub = u0
+            k1 = self.rate(y, ua, p)
+            k2 = self.rate(y + 0.5 * h * k1, um, p)
+            k3 = self.rate(y + 0.5 * h * k2, um, p)
+            k4 = self.rate(y + h * k3, ub, p)
+            y = y + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return ca.Function("step", [x, u01, p, dt], [y])
+
+    def residual_function(self, n: int, varying: bool = False, means: bool = False,
+                          substeps: int = 1) -> ca.Function:
         """``(p, z, xm, U, Y, W, dt) -> (r, J)`` for ``n`` samples (``varying``: ``dt`` (1, n-1)
         is the step of each interval, 0 for an input jump between two nodes at one time;
         ``means``: last inputs ``A``, ``M`` of :func:`stencil_matrix`, below).
@@ -178,11 +191,12 @@ class CasadiLaw:
         With ``means``, ``h`` at node ``k`` is ``sum_j G[j, k] H[:, k + STENCIL[j]]`` over the
         usable nodes (``M``; the others count 0 even where ``H`` is not finite): a window mean
         of the simulated outputs by quadrature of the nodes about ``k``
-        (:func:`modelgen.identify.grid.window_weights` gives ``G``).
+        (:func:`modelgen.identify.grid.window_weights` gives ``G``). ``substeps``: RK4 steps
+        per interval (:meth:`_step`).
         """
-        key = ("residual", n, varying, means)
+        key = ("residual", n, varying, means, substeps)
         if key not in self._cache:
-            p, z, xm, U, dt, X, H = self._trajectory(n, varying)
+            p, z, xm, U, dt, X, H = self._trajectory(n, varying, substeps)
             Y = ca.MX.sym("Y", len(self.outputs), n)
             W = ca.MX.sym("W", len(self.outputs), n)
             args = [p, z, xm, U, Y, W, dt]
@@ -194,7 +208,7 @@ class CasadiLaw:
             self._cache[key] = ca.Function("residual", args, [r, ca.jacobian(r, theta)])
         return self._cache[key]
 
-    def _trajectory(self, n: int, varying: bool = False):
+    def _trajectory(self, n: int, varying: bool = False, substeps: int = 1):
         """Symbols ``p, z, xm, U, dt`` and the graph of the states ``X`` (n_x, n) and outputs
         ``H`` (n_out, n) over ``n`` samples (RK4 steps unrolled with ``mapaccum``); ``dt`` one
         step, or with ``varying`` one per interval (1, n-1), which ``mapaccum`` splits."""
@@ -205,18 +219,18 @@ class CasadiLaw:
         dt = ca.MX.sym("dt", 1, n - 1) if varying and n > 1 else ca.MX.sym("dt")
         x0 = self._initial(p, z, xm, U[:, 0])
         if self.n_x:
-            acc = self._step().mapaccum("trajectory", n - 1)
+            acc = self._step(substeps).mapaccum("trajectory", n - 1)
             X = ca.horzcat(x0, acc(x0, ca.vertcat(U[:, :-1], U[:, 1:]), p, dt))
         else:
             X = ca.MX(0, n)
         return p, z, xm, U, dt, X, self.output.map(n)(X, U, p)
 
-    def simulate_function(self, n: int, varying: bool = False) -> ca.Function:
-        """``(p, z, xm, U, dt) -> (X (n_x, n), H (n_out, n))`` (``varying``: as
+    def simulate_function(self, n: int, varying: bool = False, substeps: int = 1) -> ca.Function:
+        """``(p, z, xm, U, dt) -> (X (n_x, n), H (n_out, n))`` (``varying``, ``substeps``: as
         :meth:`residual_function`)."""
-        key = ("simulate", n, varying)
+        key = ("simulate", n, varying, substeps)
         if key not in self._cache:
-            p, z, xm, U, dt, X, H = self._trajectory(n, varying)
+            p, z, xm, U, dt, X, H = self._trajectory(n, varying, substeps)
             self._cache[key] = ca.Function("simulate", [p, z, xm, U, dt], [X, H])
         return self._cache[key]
 

@@ -39,7 +39,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Grid", "regular", "comparison_grid", "jumps", "fast", "resolving_stride", "window_weights"]
+__all__ = ["Grid", "regular", "comparison_grid", "jumps", "fast", "resolving_stride", "step_relaxations", "stride_for",
+           "window_weights"]
 
 #: a sample-to-sample change of an input larger than this many times the median absolute
 #: change among its :data:`JUMP_WINDOW` neighbours on each side is a jump: Gaussian noise
@@ -248,18 +249,21 @@ def _segment(a: int, b: int, stride: int) -> tuple[np.ndarray, np.ndarray]:
     return edges[:-1], edges[1:]
 
 
-def comparison_grid(raw: np.ndarray, stride: int) -> Grid:
+def comparison_grid(raw: np.ndarray, stride: int, means: bool = False) -> Grid:
     """The grid of a record whose law inputs are ``raw`` (n_u, n; finite): the regular grid
     of ``stride`` when no input jumps or changes fast (or ``stride`` <= 1: every sample a
     node, linear between samples as measured), else the record split at its jumps (module
     doc) and refined to windows of ``stride // FINE`` samples where an input changes fast
-    (:func:`fast`), from a stride before to a stride after."""
+    (:func:`fast`), from a stride before to a stride after. ``means``: never the regular grid
+    for ``stride`` > 1 (the simulated outputs' window means are compared with the data's,
+    :data:`WINDOW_MEANS`: where the law relaxes within a window, its value at the node is not
+    the window's mean)."""
     n = raw.shape[-1]
     if stride <= 1:
         return regular(n, 1)
     at = jumps(raw, int(MAX_JUMPS * -(-n // stride)))
     quick = fast(raw, stride) if FINE > 1 else np.zeros(n, dtype=bool)
-    if not at.size and not quick.any():
+    if not at.size and not quick.any() and not means:
         return regular(n, stride)
     if quick.any():
         spread = np.convolve(quick.astype(np.int8), np.ones(2 * stride + 1, dtype=np.int8))
@@ -287,9 +291,27 @@ def resolving_stride(law, p: np.ndarray, X: np.ndarray, U: np.ndarray, steps, st
     (:class:`.casadi_law.CasadiLaw`), its states ``X`` (n_x, n_nodes) simulated at the
     parameters ``p`` along the grid inputs ``U``, ``steps`` the grid's intervals (s: one, or
     (1, n_nodes - 1)). ``stride`` when the grid resolves the law (or it has no state)."""
-    n_x = X.shape[0]
-    if not n_x or stride <= 1 or X.shape[1] < 2:
+    if stride <= 1:
         return stride
+    return stride_for(step_relaxations(law, p, X, U, steps), stride)
+
+
+def stride_for(worst: float, stride: int) -> int:
+    """The stride that brings a grid whose longest interval is ``worst`` relaxation times
+    (:func:`step_relaxations`) at ``stride`` to :data:`MAX_STEP_RELAXATIONS`: at least 2
+    (the inputs are window means of the raw samples), ``stride`` when it resolves the law."""
+    if stride <= 1 or not worst > MAX_STEP_RELAXATIONS:
+        return stride
+    return max(2, int(np.floor(stride * MAX_STEP_RELAXATIONS / worst)))
+
+
+def step_relaxations(law, p: np.ndarray, X: np.ndarray, U: np.ndarray, steps) -> float:
+    """The longest grid interval in the law's relaxation times, ``max h·|λ|`` (``|λ|`` the
+    spectral radius of the states' Jacobian at the larger of the interval's two ends; the
+    arguments as :func:`resolving_stride`); 0 for a law without states or a grid of one node."""
+    n_x = X.shape[0]
+    if not n_x or X.shape[1] < 2:
+        return 0.0
     jac = getattr(law, "_state_jacobian", None)
     if jac is None:
         import casadi as ca
@@ -301,14 +323,11 @@ def resolving_stride(law, p: np.ndarray, X: np.ndarray, U: np.ndarray, steps, st
         J = np.asarray(jac.map(n)(X, U, p), dtype=np.float64).reshape(n_x, n, n_x).transpose(1, 0, 2)
         finite = np.all(np.isfinite(J), axis=(1, 2))
         if not finite.any():
-            return stride
+            return 0.0
         radius = np.zeros(n)
         radius[finite] = np.max(np.abs(np.linalg.eigvals(J[finite])), axis=1)
     h = np.broadcast_to(np.asarray(steps, dtype=np.float64).ravel(), (n - 1,))
-    worst = float(np.max(h * np.maximum(radius[:-1], radius[1:])))     # the step's larger rate
-    if not worst > MAX_STEP_RELAXATIONS:
-        return stride
-    return max(2, int(np.floor(stride * MAX_STEP_RELAXATIONS / worst)))
+    return float(np.max(h * np.maximum(radius[:-1], radius[1:])))     # the step's larger rate
 
 
 def _runs(usable: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

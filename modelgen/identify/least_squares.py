@@ -42,6 +42,22 @@ from . import gauss_newton
 from . import grid as _grid
 from .base import Estimator, downsample
 
+#: an output-error fit whose finest comparison grid does not resolve the fitted law's
+#: relaxation (:meth:`OutputError._not_resolved`) is not determined (False: kept as fitted,
+#: the behaviour of before, for benchmarks/bench_stiff.py)
+FLAG_UNRESOLVED = True
+#: at most this many RK4 steps per comparison interval of the finest grid (two samples); a
+#: fit whose law relaxes faster than one grid.MAX_STEP_RELAXATIONS per step even so is
+#: flagged not resolved (:meth:`OutputError._not_resolved`); 1 turns sub-stepping off (a
+#: benchmark's before)
+MAX_SUBSTEPS = 16
+#: the sub-steps' length in the fitted law's relaxation times (``h·|λ|`` per RK4 step), where
+#: the finest grid's interval is longer than grid.MAX_STEP_RELAXATIONS: rate-and-state at
+#: D_c 0.05 m, 4 m/s, 100 Hz (h·|λ| = 1.6 at two samples) with COF noise / 1000 and the speed
+#: exact, benchmarks/bench_ramps.py seed 5: a 0.6-4.6 % off in four of five applications on one
+#: step, 0.04-0.13 % on two or three sub-steps (0.67-0.81 per step), 0.03-0.13 % at 0.25
+SUBSTEP_RELAXATIONS = 0.25
+
 #: node offsets of the output-error window-mean quadrature (:data:`.casadi_law.STENCIL`)
 STENCIL = (-2, -1, 0, 1, 2)
 
@@ -581,6 +597,9 @@ class OutputError(_LeastSquares):
         super().__init__(law, options)
         self.start = start
         self.weights = None if weights is None else np.asarray(weights, dtype=np.float64)
+        #: RK4 steps per comparison interval (:meth:`.casadi_law.CasadiLaw._step`): 1, more
+        #: where the finest grid does not resolve the fitted law (:meth:`_not_resolved`)
+        self.substeps = 1
 
     def fit(self, application, signals=None) -> OutputError:
         signals = self._start(application, signals)
@@ -595,7 +614,7 @@ class OutputError(_LeastSquares):
         if not np.all(np.isfinite(inputs)):
             self.reason_ = "non-finite samples"
             return self
-        self.grid_ = _grid.comparison_grid(_raw_inputs(signals, self.law, inputs), stride)
+        self.grid_ = _grid.comparison_grid(_raw_inputs(signals, self.law, inputs), stride, self.substeps > 1)
         self.nodes_ = self.grid_.index
         if not self.grid_.uniform:                   # the grid split at the inputs' jumps
             self.diagnostics_["n_input_jumps"] = self.grid_.n_jumps
@@ -611,20 +630,57 @@ class OutputError(_LeastSquares):
         self._set_window_means()
         if not self._solve(self.start_params_):
             return self
-        finer = self._resolving_stride(stride)
+        worst = self._step_relaxations()
+        finer = _grid.stride_for(worst, stride)
         if finer < stride:                          # the grid is coarse for the fitted law's relaxation
             self.options = dataclasses.replace(opts, oe_step=finer * signals.dt)
             self.fit(application, signals)
             self.diagnostics_.setdefault("oe_step_law", self.options.oe_step)
             return self
+        need = min(int(np.ceil(worst / SUBSTEP_RELAXATIONS)), MAX_SUBSTEPS) if worst > _grid.MAX_STEP_RELAXATIONS else 1
+        if self.substeps < need and self.status_ in ("ok", "non-identifiable"):
+            self.substeps = need                    # the finest grid: RK4 sub-steps between its nodes
+            self.fit(application, signals)
+            self.diagnostics_["oe_substeps"] = self.substeps
+            return self
+        self._not_resolved(worst, stride, signals.dt)
         self._finish(signals)
         return self
 
-    def _resolving_stride(self, stride: int) -> int:
-        """:func:`.grid.resolving_stride` at the solution (the law's relaxation along the record)."""
+    def _step_relaxations(self) -> float:
+        """:func:`.grid.step_relaxations` at the solution (the law's relaxation along the record)."""
         p = self.transform_.full(self.solution_.theta[:len(self.transform_.names)])
         X, _ = self.simulate(p)
-        return _grid.resolving_stride(self.casadi_, p, X, self.u_, self.dt_, stride)
+        return _grid.step_relaxations(self.casadi_, p, X, self.u_, self.dt_)
+
+    def _not_resolved(self, worst: float, stride: int, dt: float) -> None:
+        """The fit on the finest grid it may take (``stride``) whose intervals are still longer
+        than :data:`.grid.MAX_STEP_RELAXATIONS` of the fitted law's relaxation time: the RK4
+        step between nodes misses the law's transient (rate-and-state at D_c 0.05 m and 4 m/s,
+        ``h·|λ|`` = 1.6 at two samples of 100 Hz: a, D_c up to 15 % off at a standard error
+        that says 1 %), so its values are not the law's. Every fitted parameter NaN, the fit
+        ``non-identifiable`` with the reason (where the study pools, borrowed from the
+        population, as any boundary solution: :func:`.base.flag_bounds`); diagnostic
+        ``oe_step_relaxations``. Off with :data:`FLAG_UNRESOLVED` (a benchmark's before)."""
+        worst = worst / self.substeps               # per RK4 step
+        self.diagnostics_["oe_step_relaxations"] = worst
+        if not (FLAG_UNRESOLVED and worst > _grid.MAX_STEP_RELAXATIONS and self.status_ in ("ok", "non-identifiable")):
+            return
+        law = self.law
+        fitted = [n for n in law.params if n not in law.fixed]
+        self.params_ = {**self.params_, **{n: float("nan") for n in fitted}}
+        if self.covariance_ is not None:
+            index = [law.params.index(n) for n in fitted]
+            self.covariance_ = self.covariance_.copy()
+            self.covariance_[index, :] = np.nan
+            self.covariance_[:, index] = np.nan
+        step = stride * dt / self.substeps
+        note = (f"not resolved: the law relaxes faster than the sampling (an RK4 step of {step:.3g} s, "
+                f"{self.substeps} per comparison step of {stride} sample{'s' if stride > 1 else ''}, is {worst:.2g} "
+                f"of the fitted law's relaxation times, > {_grid.MAX_STEP_RELAXATIONS:g}): its transients fall "
+                "between the samples and the values are not the law's; sample faster")
+        self.reason_ = f"{self.reason_}; {note}" if self.status_ == "non-identifiable" and self.reason_ else note
+        self.status_ = "non-identifiable"
 
     def _rest_inputs(self, signals, evaluate, raw, band, bad, inputs, stride) -> None:
         """The states' inputs at the samples that are undefined only within their noise band
@@ -658,7 +714,7 @@ class OutputError(_LeastSquares):
         z = self._extra0()[:self.n_free_states_]
         with np.errstate(all="ignore"):
             X, H = (np.asarray(a, dtype=np.float64) for a in
-                    self.casadi_.simulate_function(self.nodes_.size, not self.grid_.uniform)(
+                    self.casadi_.simulate_function(self.nodes_.size, not self.grid_.uniform, self.substeps)(
                         p, z, self.xm_, self.u_, self.dt_))
         if not np.all(np.isfinite(X)) or not np.all(np.isfinite(p)):
             return True
@@ -730,7 +786,8 @@ class OutputError(_LeastSquares):
         self.casadi_ = compiled(law.law, measured_states, free_states)
         self.xm_ = np.array([smoothed[s][self.nodes_[0]] for s in self.casadi_.measured_states])
         self.means_ = _grid.WINDOW_MEANS and not self.grid_.uniform and self.nodes_.size > 2
-        self._function = self.casadi_.residual_function(self.nodes_.size, not self.grid_.uniform, self.means_)
+        self._function = self.casadi_.residual_function(self.nodes_.size, not self.grid_.uniform, self.means_,
+                                                        self.substeps)
         self.G_ = ()
         self.n_free_states_ = len(self.casadi_.free_states)
 
@@ -828,7 +885,7 @@ class OutputError(_LeastSquares):
 
     def simulate(self, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """States (n_x, n_nodes) and outputs (n_out, n_nodes) on the comparison grid."""
-        X, H = self.casadi_.simulate_function(self.nodes_.size, not self.grid_.uniform)(
+        X, H = self.casadi_.simulate_function(self.nodes_.size, not self.grid_.uniform, self.substeps)(
             params, self._z0(), self.xm_, self.u_, self.dt_)
         return np.asarray(X, dtype=np.float64), np.asarray(H, dtype=np.float64)
 
