@@ -651,6 +651,7 @@ class EquationError(Estimator):
         if not drop:
             return blocked, reasons
         self.biased_start_ = {names[i]: float(raw[i]) for i in drop}
+        self.unsettled_ = tuple(names[i] for i in curved)      # the smoothing's bias did not settle
         raw[drop] = np.nan
         return sorted(blocked + drop), reasons + notes
 

@@ -137,6 +137,20 @@ def _refined(app, law, options, signals, base: EquationError) -> Estimator:
     return base
 
 
+def _bias_limited(est: Estimator, law: PreparedLaw, opts: FitOptions) -> bool:
+    """Equation error (chosen by ``auto``) rejected parameters because the TV smoothing's own
+    bias (a curved state, a corner of a rate) does not settle under its correction
+    (``unsettled_``; its reason ends "or use output error"): output error, which neither
+    smooths nor differentiates, is then tried from that estimate and kept where it is ``ok``
+    (:func:`_refined`). Measured on drags of a procedure the Ostermeyer law generated
+    (``benchmarks/independent_truth.py``): equation error left 2 of 3 drags
+    non-identifiable, output error fits every one with calibrated standard errors. A
+    requested ``--strategy equation-error`` is kept as asked; a rejection for the
+    regressors' noise (errors in variables) is not retried."""
+    return (est.status_ == "non-identifiable" and bool(getattr(est, "unsettled_", ()))
+            and opts.strategy == "auto" and law.strategy == "auto")
+
+
 def estimate(app, law, options=None, signals: Signals | None = None) -> Estimator:
     """The fitted estimator of one application (the strategy of :func:`choose_strategy`)."""
     prepared = prepare(law)
@@ -150,6 +164,8 @@ def estimate(app, law, options=None, signals: Signals | None = None) -> Estimato
         est = STRATEGIES[strategy](prepared, opts).fit(app, signals)
     usable = getattr(app, "status", "ok") == "ok"
     if strategy == "equation-error" and opts.refine and est.status_ != "failed" and usable:
+        est = _refined(app, prepared, opts, signals, est)
+    elif strategy == "equation-error" and usable and _bias_limited(est, prepared, opts):
         est = _refined(app, prepared, opts, signals, est)
     if strategy == "equation-error" and usable and _outside_bounds(prepared, est.params_):
         est = _bounded(app, prepared, opts, signals, est)
