@@ -16,6 +16,16 @@ From every application's record (status, and the residual statistics of
 * the law explains little: the median explained variance of an output is below
   ``MIN_R2`` (laws with states or inputs).
 
+A procedure whose rejected applications are *all* non-identifiable, while at least
+``MIN_TESTED`` applications determine every parameter and their residuals pass both
+residual checks, gets the verdict ``not determined``, not ``not adequate``: the data do not
+determine the law in most applications (a constant-input drag cannot separate ``epsilon``
+from ``T0``), which is a property of the excitation, not evidence that the law does not
+describe the data. Its P(stable) is not determined all the same. Measured on a procedure
+the Ostermeyer law generated (``benchmarks/independent_truth.py``: 52 of 80 drags
+non-identifiable, residuals of the 28 stops R² 0.9997): before, the headline read "The
+Ostermeyer law does not describe these data".
+
 Thresholds were chosen on the shipped generator, whose truth is the Ostermeyer law with
 its unmodelled patch dynamics on (default procedure, 458 usable applications: median
 structured share 0.40 for mu and 0.03 for T_p, median explained variance 0.99 and 1.00),
@@ -33,6 +43,8 @@ MIN_USABLE_SHARE = 0.5
 MAX_STRUCTURED = 0.6
 MIN_R2 = 0.5
 STRUCTURED_R2 = 0.9
+#: fewest determined applications whose residuals must pass for ``not determined``
+MIN_TESTED = 5
 
 
 def _median(values) -> float:
@@ -88,11 +100,26 @@ def _residual_reasons(medians: dict) -> list[str]:
     return reasons
 
 
-def _sentence(label: str, reasons: list, determined: bool, n_usable: int, n_fitted: int) -> str:
-    """The report's sentence of a law that is not adequate (empty when it is)."""
+def _only_undetermined(rejected: dict, residual_reasons: list, n_tested: int, dynamic: bool) -> bool:
+    """Every rejected application is non-identifiable and the determined ones (at least
+    ``MIN_TESTED``, residuals tested) do not contradict the law."""
+    return (bool(rejected) and set(rejected) == {"non-identifiable"} and not residual_reasons
+            and dynamic and n_tested >= MIN_TESTED)
+
+
+def _sentence(label: str, reasons: list, determined: bool, n_usable: int, n_fitted: int,
+              undetermined: bool = False) -> str:
+    """The report's sentence of a law that is not adequate or not determined (empty when
+    it is adequate)."""
     if not reasons:
         return ""
-    sentence = f"The {label} law does not describe these data: " + "; ".join(reasons) + "."
+    if undetermined:
+        n_rej = n_fitted - n_usable
+        sentence = (f"The data do not determine the {label} law in most applications ({n_rej} of {n_fitted} "
+                    "non-identifiable: their inputs do not separate its parameters, see each application's "
+                    f"reason); the residuals of the {n_usable} that determine it do not contradict the law.")
+    else:
+        sentence = f"The {label} law does not describe these data: " + "; ".join(reasons) + "."
     if not determined:
         sentence += (f" Its P(stable) is not determined: {n_usable} of {n_fitted} applications are usable, "
                      "a minority cannot stand for the procedure.")
@@ -109,12 +136,15 @@ def verdict(records, usable: np.ndarray, label: str, dynamic: bool) -> dict:
     share = n_usable / n_fitted if n_fitted else float("nan")
     with_stats, medians = _residual_medians(records)
     reasons = _rejection_reasons(n_fitted, n_usable, share, rejected)
-    if dynamic:
-        reasons += _residual_reasons(medians)
-    adequate = not reasons
+    residual = _residual_reasons(medians) if dynamic else []
+    reasons += residual
+    n_tested = sum(1 for r, u in zip(records, usable) if u and any(
+        k.startswith(PREFIX + "r2_") and v is not None and np.isfinite(v) for k, v in r.adequacy.items()))
+    undetermined = _only_undetermined(rejected, residual, n_tested, dynamic) and bool(reasons)
     determined = bool(n_fitted) and share >= MIN_USABLE_SHARE
-    return {"verdict": "adequate" if adequate else "not adequate", "reasons": reasons,
-            "sentence": _sentence(label, reasons, determined, n_usable, n_fitted),
+    label_verdict = "adequate" if not reasons else "not determined" if undetermined else "not adequate"
+    return {"verdict": label_verdict, "reasons": reasons,
+            "sentence": _sentence(label, reasons, determined, n_usable, n_fitted, undetermined),
             "p_stable_determined": determined, "n_fitted": n_fitted, "n_usable": n_usable,
             "usable_share": share, "rejected": rejected, "n_with_statistics": len(with_stats),
             "median": medians, "residuals_tested": bool(dynamic),

@@ -176,8 +176,8 @@ def _too_few_complete(records: list, enter: np.ndarray) -> str | None:
     if n_ok >= max(MIN_COMPLETE, MIN_COMPLETE_SHARE * int(enter.sum())):
         return None
     return (f"population not determined: only {n_ok} of {int(enter.sum())} applications determine "
-            f"every parameter (need >= {MIN_COMPLETE} and >= {MIN_COMPLETE_SHARE:.0%}); the law does "
-            "not describe most applications, nothing is borrowed")
+            f"every parameter (need >= {MIN_COMPLETE} and >= {MIN_COMPLETE_SHARE:.0%}); most applications "
+            "do not determine the law, nothing is borrowed")
 
 
 def _pooled_components(x: np.ndarray, C: np.ndarray) -> np.ndarray:
