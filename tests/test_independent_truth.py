@@ -37,7 +37,6 @@ def test_the_independent_truth_reproduces_the_law_files_stated_operating_point()
 def _check(truth: dict, ms, s_tool: float) -> list[str]:
     """Every disagreement of the study's per-application numbers with the truth beyond
     the study's stated uncertainty (empty when they agree)."""
-    it = benchmark("independent_truth")
     problems = []
     if abs(s_tool / truth["s"] - 1.0) > 0.01:
         problems.append(f"scale factor {s_tool:.6g} against {truth['s']:.6g}")
