@@ -116,8 +116,8 @@ def _sentence(label: str, reasons: list, determined: bool, n_usable: int, n_fitt
     if undetermined:
         n_rej = n_fitted - n_usable
         sentence = (f"The data do not determine the {label} law in most applications ({n_rej} of {n_fitted} "
-                    "non-identifiable: their inputs do not separate its parameters, see each application's "
-                    f"reason); the residuals of the {n_usable} that determine it do not contradict the law.")
+                    "non-identifiable; each application's reason names the parameters and why"
+                    f"); the residuals of the {n_usable} that determine it do not contradict the law.")
     else:
         sentence = f"The {label} law does not describe these data: " + "; ".join(reasons) + "."
     if not determined:
