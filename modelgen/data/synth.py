@@ -576,11 +576,37 @@ def _synthesised_parquet(path: Path) -> bool:
         return False
 
 
+#: key of the truth file's metadata holding the SHA-256 of the CSV measurement file written with it
+MEASURED_SHA256 = "modelgen.measured_sha256"
+
+
+def _csv_written_with(path: Path, truth: Path) -> bool:
+    """True when the CSV file ``path`` is, byte for byte, the one written with ``truth``
+    (the SHA-256 the truth file records). A CSV carries no metadata of its own: its truth
+    file beside it alone said "ours", so a CSV edited, or replaced by a lab export of the
+    same name, was overwritten."""
+    try:
+        import pyarrow.parquet as pq
+
+        recorded = (pq.read_metadata(truth).metadata or {}).get(MEASURED_SHA256.encode())
+    except Exception:  # noqa: BLE001 - an unreadable truth file records nothing
+        return False
+    if not recorded:
+        return False
+    from ..runtime.provenance import sha256_file
+
+    try:
+        return sha256_file(path) == recorded.decode("ascii", "replace")
+    except OSError:
+        return False
+
+
 def check_output(path) -> Path:
     """Refuse an output path that cannot become a regular file, before any work; and one
     that would overwrite a file this generator did not write (an existing measurement file
-    is replaced only when it, or for a CSV file its truth file, carries the generator's
-    metadata; an existing truth file only when it does)."""
+    is replaced only when it carries the generator's metadata (Parquet) or is byte for byte
+    the CSV its truth file records; an existing truth file only when it carries the
+    generator's metadata)."""
     from ..runtime import atomic
 
     path = Path(path)
@@ -592,7 +618,8 @@ def check_output(path) -> Path:
     if truth.exists() and not ours_truth:
         raise UserError(f"the ground truth would overwrite {str(truth)!r}, which modelgen did not write; give "
                         "another --out name", source=str(path))
-    if path.exists() and not (_synthesised_parquet(path) if suffix != ".csv" else ours_truth):
+    if path.exists() and not (_synthesised_parquet(path) if suffix != ".csv"
+                              else ours_truth and _csv_written_with(path, truth)):
         raise UserError("exists and was not written by `modelgen data synth`; modelgen never overwrites a "
                         "file of yours, so give a new file name", source=str(path))
     return path
@@ -698,9 +725,15 @@ class _Writers:
         self.truth.write_table(t)
 
     def close(self):
-        for writer in (self.measured, self.truth):
-            if writer is not None:
-                writer.close()
+        if self.measured is not None:
+            self.measured.close()
+        if self.truth is None:
+            return
+        if self.suffix == ".csv":   # the truth file records which CSV is its own (check_output)
+            from ..runtime.provenance import sha256_file
+
+            self.truth.add_key_value_metadata({MEASURED_SHA256: sha256_file(Path(self.handles[0]))})
+        self.truth.close()
 
 
 def synthesize(path, n_applications: int | None = None, seed: int = 0, duration: float | None = None,
