@@ -3,6 +3,9 @@ each command's --help alone. Output paths (a file of the user's is never overwri
 nothing dropped or claimed without the data for it, degenerate but legal inputs.
 """
 
+import json
+
+import numpy as np
 
 from modelgen.cli import main
 
@@ -32,3 +35,34 @@ def test_data_synth_never_overwrites_a_csv_edited_after_it_wrote_it(capsys, tmp_
     line = _one_line(capsys, argv + ["--seed", "2"])
     assert "proc.csv" in line and "never overwrites a file of yours" in line
     assert out.read_text() == edited
+
+
+# ----------------------------------------------------------------------------- degenerate inputs
+
+
+def _rig_csv(path, apps, n=200, mu=lambda app, k: 0.4 + 0.01 * np.sin(k / 9.0)):
+    rows = ["time,application,mu,temperature,normal_force,velocity"]
+    for app in apps:
+        for k in range(n):
+            rows.append(f"{app * 100 + k * 0.01:.2f},{app},{mu(app, k):.6g},{100 + 0.02 * k:.4f},150,2")
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def test_an_application_whose_cof_is_exactly_zero_throughout_fails_naming_the_channel(capsys, tmp_path):
+    """An application whose COF column reads exactly 0 at every loaded sample (a channel that
+    recorded nothing) was read as a measured coefficient: the Coulomb fit gave mu = 0 with a
+    model-error band [0, 0] and the application entered P(stable) as a confidently stable
+    brake. It now fails in the reader, with the reason, in every command."""
+    import csv
+
+    data = _rig_csv(tmp_path / "rig.csv", (1, 2, 3), mu=lambda app, k: 0.0 if app == 2 else 0.4 + 0.01 * np.sin(k / 9))
+    assert main(["data", "info", "--json", str(data)]) == 0
+    reasons = [a["reason"] for a in json.loads(capsys.readouterr().out)["applications"]]
+    assert reasons[0] == reasons[2] == ""
+    assert reasons[1].startswith("mu is exactly 0 at every one of the 200 loaded sample(s)")
+    assert main(["fit", "--data", str(data), "--model", "hoffmann_coulomb", "--out", str(tmp_path / "fit")]) == 0
+    with open(tmp_path / "fit" / "parameters.csv", newline="") as fh:
+        rows = {r["application"]: r for r in csv.DictReader(fh)}
+    assert rows["2"]["status"] == "failed" and "recorded nothing" in rows["2"]["reason"]
+    assert rows["1"]["status"] == rows["3"]["status"] == "ok"

@@ -315,6 +315,21 @@ def _missing_values(prep: Preparation, analysed: dict, rows, opts: ReadOptions) 
     return problems
 
 
+def _zero_coefficient(prep: Preparation, analysed: dict) -> list[str]:
+    """The problem of a COF that is exactly 0 at every finite loaded sample: a channel that
+    recorded nothing (unplugged, never scaled), not a measured coefficient. Read as one, a
+    Coulomb fit gave mu = 0 with a model-error band of zero width and the application counted
+    as a confidently stable brake."""
+    if "mu" in prep.absent:
+        return []
+    mu = analysed["mu"]
+    finite = mu[np.isfinite(mu)]
+    if not finite.size or np.any(finite != 0.0):
+        return []
+    return [f"mu is exactly 0 at every one of the {finite.size} loaded sample(s): a COF channel that recorded "
+            "nothing (unplugged or not scaled), not a measured coefficient"]
+
+
 def _causes(prep: Preparation, analysed: dict, real: np.ndarray, lo: int, hi: int) -> str:
     """What makes rows ``[lo, hi)`` missing, e.g. ``NaN/inf in mu, spikes in temperature``."""
     causes = []
@@ -453,7 +468,7 @@ def prepare_application(arrays: dict, first_row: int, options: ReadOptions | Non
     _velocity_sign(prep, arrays)
     analysed = apply_preparation(arrays, prep)
     rows = _file_rows(prep, first_row, frame, time)
-    problems = _missing_values(prep, analysed, rows, opts)
+    problems = _missing_values(prep, analysed, rows, opts) or _zero_coefficient(prep, analysed)
     if problems:
         return prep.fail(problems)
     missing = _missing_mask(prep, analysed)
