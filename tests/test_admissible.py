@@ -184,7 +184,7 @@ def test_short_stops_whose_smoothing_is_biased_are_rejected_not_fitted_wrongly(m
     fits, records, _ = _own_data_records(10.0)
     assert all(f.status != "ok" and "the TV smoothing leaves structure in" in f.reason for f in fits)
     result = verdicts.verdict(records, np.zeros(len(records), dtype=bool), "Ostermeyer", True)
-    assert result["verdict"] == "not adequate" and "rejected" in result["reasons"][0]
+    assert result["verdict"] == "not identified" and "rejected" in result["reasons"][0]   # the law's own data
 
     monkeypatch.setattr(equation_error, "MAX_SMOOTHING_LAG1", 1.01)
     monkeypatch.setattr(equation_error, "MAX_EIV_BIAS", float("inf"))

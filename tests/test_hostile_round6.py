@@ -66,3 +66,37 @@ def test_an_application_whose_cof_is_exactly_zero_throughout_fails_naming_the_ch
         rows = {r["application"]: r for r in csv.DictReader(fh)}
     assert rows["2"]["status"] == "failed" and "recorded nothing" in rows["2"]["reason"]
     assert rows["1"]["status"] == rows["3"]["status"] == "ok"
+
+
+# ----------------------------------------------------------------------------- adequacy in words
+
+
+def test_a_law_its_own_data_do_not_determine_is_not_identified_not_called_wrong():
+    """Drags at constant load and speed, generated with the Ostermeyer law itself, do not
+    determine its parameters: every application is non-identifiable. The verdict read "The
+    Ostermeyer law does not describe these data" (verdict `not adequate`) about the law that
+    made them. With only non-identifiable rejections and no residual reason it is now `not
+    identified`, and the sentence says the data do not determine the law, and that whether it
+    describes them is not known; P(stable) stays not determined."""
+    from lawdata import law_procedure
+
+    from modelgen import load_model
+    from modelgen.identify.fit import fit_application
+    from modelgen.uq import adequacy as verdicts
+    from modelgen.uq.tasks import AppRecord
+
+    law = load_model("hoffmann_ostermeyer").law
+    apps, _ = law_procedure("hoffmann_ostermeyer", "steps", n_apps=3, seed=1, duration=5.0, speeds=(3.0, 3.0))
+    fits = [fit_application(app, law) for app in apps]
+    assert {f.status for f in fits} == {"non-identifiable"}
+    records = [AppRecord("m", f.application, f.status, f.reason, strategy=f.strategy,
+                         adequacy={k: v for k, v in f.diagnostics.items() if k.startswith("adequacy_")})
+               for f in fits]
+    result = verdicts.verdict(records, np.zeros(3, dtype=bool), "Ostermeyer", True)
+    assert result["verdict"] == "not identified" and result["p_stable_determined"] is False
+    assert result["sentence"].startswith("The data do not determine the Ostermeyer law: most applications are "
+                                         "rejected (3 of 3: 3 non-identifiable)")
+    assert "does not describe" not in result["sentence"] and "is not known" in result["sentence"]
+    # an inadmissible fit among them is evidence against the law: that stays `not adequate`
+    records[0].status = "inadmissible"
+    assert verdicts.verdict(records, np.zeros(3, dtype=bool), "Ostermeyer", True)["verdict"] == "not adequate"

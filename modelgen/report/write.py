@@ -189,7 +189,7 @@ def _cdf_items(models: dict) -> list[FigureItem]:
             "smallest and largest max Re over the corners of its model-error band. "
             + (f"The curves at max Re = 0 give P(stable) = {p['nominal']:.3f} with the α = 0 interval "
                f"[{p['min']:.3f}, {p['max']:.3f}]." if p.get("determined", True) else
-               f"P(stable) is not determined: {ms.summary['adequacy']['sentence']}"),
+               (ms.summary["adequacy"].get("sentence") or "P(stable) is not determined.")),
             _Drawing(F.stability_cdfs, f"{ms.label} friction model", ms.nominal, ms.lower, ms.upper, p)))
     return items
 

@@ -1,7 +1,9 @@
 """Does a law describe the procedure? The per-procedure adequacy verdict of one model.
 
 From every application's record (status, and the residual statistics of
-:mod:`modelgen.identify.adequacy`) the verdict is ``adequate`` unless
+:mod:`modelgen.identify.adequacy`) the verdict is ``adequate`` unless (``not adequate``;
+``not identified`` when every rejected application is non-identifiable and the residuals
+give no reason: the data do not determine the law, which says nothing against it)
 
 * most applications the law was fitted to are rejected (non-identifiable, inadmissible,
   failed, an unstable law, an invalid steady state): fewer than ``MIN_USABLE_SHARE`` of
@@ -88,11 +90,25 @@ def _residual_reasons(medians: dict) -> list[str]:
     return reasons
 
 
-def _sentence(label: str, reasons: list, determined: bool, n_usable: int, n_fitted: int) -> str:
-    """The report's sentence of a law that is not adequate (empty when it is)."""
+def _only_unidentified(reasons: list, residual_reasons: list, rejected: dict) -> bool:
+    """True when the law is rejected only because the data do not determine it: every rejected
+    application is non-identifiable and its residuals give no reason. Then nothing says the law
+    does not describe the data (on the law's own data, generated without excitation, it is
+    the truth): the verdict is ``not identified``, not ``not adequate``."""
+    return bool(reasons) and not residual_reasons and set(rejected) == {"non-identifiable"}
+
+
+def _sentence(label: str, reasons: list, determined: bool, n_usable: int, n_fitted: int,
+              unidentified: bool = False) -> str:
+    """The report's sentence of a law that is not adequate or not identified (empty when it is adequate)."""
     if not reasons:
         return ""
-    sentence = f"The {label} law does not describe these data: " + "; ".join(reasons) + "."
+    if unidentified:
+        sentence = (f"The data do not determine the {label} law: " + "; ".join(reasons)
+                    + " (the inputs or states of those applications do not identify its parameters; whether the "
+                    "law describes these data is not known).")
+    else:
+        sentence = f"The {label} law does not describe these data: " + "; ".join(reasons) + "."
     if not determined:
         sentence += (f" Its P(stable) is not determined: {n_usable} of {n_fitted} applications are usable, "
                      "a minority cannot stand for the procedure.")
@@ -109,12 +125,14 @@ def verdict(records, usable: np.ndarray, label: str, dynamic: bool) -> dict:
     share = n_usable / n_fitted if n_fitted else float("nan")
     with_stats, medians = _residual_medians(records)
     reasons = _rejection_reasons(n_fitted, n_usable, share, rejected)
-    if dynamic:
-        reasons += _residual_reasons(medians)
+    residual = _residual_reasons(medians) if dynamic else []
+    unidentified = _only_unidentified(reasons, residual, rejected)
+    reasons += residual
     adequate = not reasons
     determined = bool(n_fitted) and share >= MIN_USABLE_SHARE
-    return {"verdict": "adequate" if adequate else "not adequate", "reasons": reasons,
-            "sentence": _sentence(label, reasons, determined, n_usable, n_fitted),
+    return {"verdict": "adequate" if adequate else "not identified" if unidentified else "not adequate",
+            "reasons": reasons,
+            "sentence": _sentence(label, reasons, determined, n_usable, n_fitted, unidentified),
             "p_stable_determined": determined, "n_fitted": n_fitted, "n_usable": n_usable,
             "usable_share": share, "rejected": rejected, "n_with_statistics": len(with_stats),
             "median": medians, "residuals_tested": bool(dynamic),
