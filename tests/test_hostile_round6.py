@@ -6,6 +6,7 @@ nothing dropped or claimed without the data for it, degenerate but legal inputs.
 import json
 
 import numpy as np
+import pytest
 
 from modelgen.cli import main
 
@@ -100,3 +101,34 @@ def test_a_law_its_own_data_do_not_determine_is_not_identified_not_called_wrong(
     # an inadmissible fit among them is evidence against the law: that stays `not adequate`
     records[0].status = "inadmissible"
     assert verdicts.verdict(records, np.zeros(3, dtype=bool), "Ostermeyer", True)["verdict"] == "not adequate"
+
+
+@pytest.mark.slow
+def test_a_p_stable_from_a_minority_is_printed_nowhere_in_the_report(tmp_path):
+    """20 five-second applications of the built-in procedure: 4 of 20 Ostermeyer fits are
+    usable, so its P(stable) is not determined (the card says so). The report still printed
+    that minority's P(stable) = 0.75 in eight places: the key numbers (nominal, band, sampling
+    interval, bootstrap), every alpha-cut, the identification intervals, the operating-point and
+    time-scale sweeps and their figures. Each now reads "not determined"; summary.json keeps
+    the values beside ``determined: false``."""
+    import re
+
+    data = tmp_path / "d20.csv"
+    assert main(["data", "synth", "--out", str(data), "--applications", "20", "--duration", "5", "--seed", "2"]) == 0
+    out = tmp_path / "study"
+    assert main(["run", "--data", str(data), "--out", str(out), "--models", "hoffmann_ostermeyer",
+                 "--bootstrap", "100", "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    p = summary["results"]["hoffmann_ostermeyer"]["p_stable"]
+    assert p["determined"] is False and p["nominal"] is not None
+    html = (out / "report.html").read_text()
+    text = re.sub(r"<[^>]+>", " ", re.sub(r"<(script|style)[^>]*>.*?</\1>|<img[^>]*>", "", html, flags=re.S))
+    minority = f"{p['nominal']:.3g}".rstrip("0").rstrip(".")
+    cells = re.findall(r"<td[^>]*>([^<]*)</td>", html)
+    alphas = [f"{a:.3g}" for a in summary["results"]["hoffmann_ostermeyer"]["fuzzy"]["alpha"]]
+    assert cells.count(minority) == alphas.count(minority)   # an alpha level's label, not a P(stable)
+    assert f"{100 * p['nominal']:.1f} %" not in text
+    assert cells.count("not determined") >= 9
+    assert "no operating-point or time-scale sweep: its P(stable) is not determined" in text
+    assert not (out / "time_scale_hoffmann_ostermeyer.png").exists()
+    assert not (out / "fuzzy_p_stable.png").exists() and "time_scale_hoffmann_ostermeyer.png" not in summary["outputs"]

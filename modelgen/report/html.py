@@ -82,4 +82,11 @@ def render(summary: dict, figures: list[FigureItem], equations: dict[str, list[t
     """
     template = environment().get_template("report.html.j2")
     return template.render(summary=summary, figures=figures, equations=equations,
-                           labels=labels, failures=failures or [])
+                           labels=labels, failures=failures or [], undetermined=undetermined(summary))
+
+
+def undetermined(summary: dict) -> set[str]:
+    """The models whose P(stable) is not determined (a minority of usable applications): the
+    report prints no P(stable) of theirs, in no table or sweep, only that it is not determined."""
+    return {name for name, r in summary.get("results", {}).items()
+            if (r.get("p_stable") or {}).get("determined", True) is False}

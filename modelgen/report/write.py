@@ -255,10 +255,20 @@ def _comparison_items(models: dict, ex: dict) -> list[FigureItem]:
     return items
 
 
+def _determined(ms) -> bool:
+    """Whether the model's P(stable) is determined: the figures that plot a P(stable) (its fuzzy
+    membership, its standard error, the sweeps) leave out one that is not (a minority of usable
+    applications; the report says so in its place)."""
+    return (ms.summary.get("p_stable") or {}).get("determined", True) is not False
+
+
 def _sampling_items(models: dict) -> list[FigureItem]:
     """P(stable) as a fuzzy number and its sampling standard error against the block length."""
     items: list[FigureItem] = []
     fz = {}
+    models = {name: ms for name, ms in models.items() if _determined(ms)}
+    if not models:
+        return items
     for ms in models.values():
         s = ms.summary
         ci = s["sampling"]
@@ -290,6 +300,8 @@ def _similarity_figures(models: dict) -> list[FigureItem]:
     """The time-scale sweep and the reference-value sensitivity of every model that has them."""
     items = []
     for name, ms in models.items():
+        if not _determined(ms):
+            continue
         sweep = ms.summary.get("time_scale_sweep") or {}
         if sweep.get("available"):
             frozen = sweep.get("frozen_limit")
