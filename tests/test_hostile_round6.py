@@ -132,3 +132,19 @@ def test_a_p_stable_from_a_minority_is_printed_nowhere_in_the_report(tmp_path):
     assert "no operating-point or time-scale sweep: its P(stable) is not determined" in text
     assert not (out / "time_scale_hoffmann_ostermeyer.png").exists()
     assert not (out / "fuzzy_p_stable.png").exists() and "time_scale_hoffmann_ostermeyer.png" not in summary["outputs"]
+
+
+# ----------------------------------------------------------------------------- options
+
+
+def test_cea_workers_beyond_the_usable_cpus_is_one_line(capsys):
+    """`cea --workers` had no upper bound (run's and fit's stop at the usable CPUs): 1000 would
+    start up to 1000 solver processes, and its default --batch (the number of workers) placed
+    1000 shifts per round, though --batch itself stops at 64."""
+    from pathlib import Path
+
+    from modelgen.commands.options import max_workers
+
+    model = Path(__file__).parent / "data" / "fe_hoffmann" / "hoffmann_matrix_coulomb.toml"
+    line = _one_line(capsys, ["cea", model, "--workers", max_workers() + 1])
+    assert f"'--workers': {max_workers() + 1} is not in the range 1<=x<={max_workers()}" in line

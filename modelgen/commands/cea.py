@@ -22,7 +22,7 @@ from ..fe.stability import verdict
 
 from ..errors import UserError
 from ..runtime.jsonsafe import json_safe
-from .options import CEA_MAX_SHIFTS, CEA_PER_SHIFT, parse_assignments
+from .options import CEA_MAX_SHIFTS, CEA_PER_SHIFT, max_workers, parse_assignments, workers_type
 
 FORMATS = ("table", "csv", "json")
 COLUMNS = ("re", "im", "frequency_hz", "damping_ratio", "backward_error", "tolerance", "verdict")
@@ -39,8 +39,9 @@ COLUMNS = ("re", "im", "frequency_hz", "damping_ratio", "backward_error", "toler
               help="Shift budget (factorizations) before the cover is declared incomplete.")
 @click.option("--format", "fmt", type=click.Choice(FORMATS), default="table", show_default=True,
               help="table: for reading; csv, json: every float at full precision.")
-@click.option("--workers", type=click.IntRange(min=1), default=None,
-              help="Local processes solving the shifts of a round in parallel.")
+@click.option("--workers", type=workers_type(), default=None,
+              help=f"Local processes solving the shifts of a round in parallel (1..{max_workers()}: the usable "
+                   "CPUs).")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="A Dask scheduler (tcp://host:port) whose workers solve the shifts of a round.")
 @click.option("--batch", type=click.IntRange(min=1, max=64), default=None,
