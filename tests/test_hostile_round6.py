@@ -148,3 +148,29 @@ def test_cea_workers_beyond_the_usable_cpus_is_one_line(capsys):
     model = Path(__file__).parent / "data" / "fe_hoffmann" / "hoffmann_matrix_coulomb.toml"
     line = _one_line(capsys, ["cea", model, "--workers", max_workers() + 1])
     assert f"'--workers': {max_workers() + 1} is not in the range 1<=x<={max_workers()}" in line
+
+
+@pytest.mark.slow
+def test_monte_carlo_on_a_model_without_a_usable_distribution_is_said_not_a_traceback(tmp_path, capsys):
+    """`run --mc N` on three short applications: the Ostermeyer law has no usable application,
+    and the joint normal fitted to none (or to identical ones, or fewer than its parameters)
+    has a covariance Cholesky refuses: the study ended in a LinAlgError traceback after all its
+    work. A model without two usable applications, or whose P(stable) is not determined, now
+    reports its Monte Carlo as not available with the reason; a singular covariance is drawn
+    from by its eigendecomposition."""
+    data = tmp_path / "d3.csv"
+    assert main(["data", "synth", "--out", str(data), "--applications", "3", "--duration", "5", "--seed", "1"]) == 0
+    rows = data.read_text().splitlines()
+    first = [r for r in rows[1:] if r.split(",")[1] == "1"]
+    same = [rows[0]] + [",".join([f"{float(r.split(',')[0]) + 1000 * k:.2f}", str(k + 1), *r.split(",")[2:]])
+                        for k in range(3) for r in first]
+    (tmp_path / "same.csv").write_text("\n".join(same) + "\n")   # three identical applications
+    for name in ("d3.csv", "same.csv"):
+        out = tmp_path / f"study-{name}"
+        assert main(["run", "--data", str(tmp_path / name), "--out", str(out), "--mc", "50", "--bootstrap", "50",
+                     "--identification-draws", "0", "--no-sweeps", "--quiet"]) == 0, capsys.readouterr().err
+        results = json.loads((out / "summary.json").read_text())["results"]
+        coulomb, ostermeyer = results["hoffmann_coulomb"]["monte_carlo"], results["hoffmann_ostermeyer"]["monte_carlo"]
+        assert coulomb["n_valid"] == 50 and 0.0 <= coulomb["p_stable"] <= 1.0
+        assert ostermeyer["available"] is False and ostermeyer["p_stable"] is None and ostermeyer["reason"]
+        assert ostermeyer["reason"] in (out / "report.html").read_text()

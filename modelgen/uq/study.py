@@ -565,6 +565,11 @@ def _monte_carlo(ms: ModelStudy, opts: StudyOptions, executor: Executor, model_i
     usable applications' parameters (model units; logarithms where all are positive); the
     executor's workers evaluate them in the workspace they build from ``description``."""
     valid = np.isfinite(ms.nominal)
+    if int(valid.sum()) < 2 or ms.summary.get("p_stable", {}).get("determined", True) is False:
+        return {"n": int(opts.mc), "n_valid": 0, "p_stable": None, "std_error": None, "available": False,
+                "reason": (f"{int(valid.sum())} usable application(s): no joint distribution to draw from"
+                           if int(valid.sum()) < 2 else "P(stable) is not determined (a minority of usable "
+                           "applications): neither is a distribution fitted to them")}
     X = np.column_stack([ms.params_model[k][valid] for k in ms.parameter_names])
     log_mask = np.all(X > 0.0, axis=0)
     Z = X.copy()

@@ -179,7 +179,12 @@ def mc_chunk(task: tuple) -> np.ndarray:
 
     description, model, backend, names, mean, cov, log_mask, n, seed_words = task
     rng = np.random.default_rng(np.random.SeedSequence(list(seed_words)))
-    z = rng.multivariate_normal(mean, cov, size=int(n), method="cholesky")
+    try:
+        np.linalg.cholesky(cov)
+        method = "cholesky"
+    except np.linalg.LinAlgError:   # singular: fewer applications than parameters, a parameter held fixed
+        method = "eigh"
+    z = rng.multivariate_normal(mean, cov, size=int(n), method=method)
     z[:, log_mask] = np.exp(z[:, log_mask])
     ev = in_worker(description).evaluator(model, backend)
     return np.asarray(ev.max_real({k: z[:, j] for j, k in enumerate(names)}), dtype=np.float64)
