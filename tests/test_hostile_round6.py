@@ -174,3 +174,24 @@ def test_monte_carlo_on_a_model_without_a_usable_distribution_is_said_not_a_trac
         assert coulomb["n_valid"] == 50 and 0.0 <= coulomb["p_stable"] <= 1.0
         assert ostermeyer["available"] is False and ostermeyer["p_stable"] is None and ostermeyer["reason"]
         assert ostermeyer["reason"] in (out / "report.html").read_text()
+
+
+@pytest.mark.parametrize("argv", [
+    ["run", "--out", "{tmp}/o", "--data", "{data}"],
+    ["fit", "--out", "{tmp}/o", "--data", "{data}"],
+    ["data", "info", "{data}"],
+])
+@pytest.mark.parametrize("option, value, needle", [
+    ("--profile", "", "--profile: empty value"),
+    ("--columns", "", "--columns: empty mapping"),
+    ("--columns", " , ", "--columns: empty mapping"),
+])
+def test_an_empty_profile_or_column_mapping_is_one_line_not_ignored(guarded, capsys, tmp_path, argv, option,
+                                                                    value, needle):
+    """`--profile "$PROFILE"` with the variable unset: the empty value was taken as no
+    profile, and the file was read plainly, without the decimal comma, units or mapping the
+    user meant (with --columns: without the mapping)."""
+    data = _rig_csv(tmp_path / "rig.csv", (1,))
+    argv = [a.format(tmp=tmp_path, data=data) for a in argv] + [option, value]
+    assert needle in _one_line(capsys, argv)
+    assert not (tmp_path / "o").exists()

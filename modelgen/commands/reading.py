@@ -31,11 +31,25 @@ def read_options(contact: float, max_gap: float, force_offset: str) -> ReadOptio
     return ReadOptions(contact=contact, max_gap=max_gap, force_offset=force_offset)
 
 
+def refuse_empty(profile, columns) -> None:
+    """``--profile ''`` and ``--columns ''`` (an unset shell variable) are one line each: they
+    were taken as not given, and the file read without the profile or mapping meant."""
+    from ..errors import UserError
+
+    if profile is not None and not str(profile).strip():
+        raise UserError("--profile: empty value; give a shipped profile name or a profile file (docs/data.md, "
+                        "Reading profiles), or leave the option out")
+    if columns is not None and not str(columns).strip(" ,"):
+        raise UserError("--columns: empty mapping; give NAME=COLUMN pairs, e.g. mu=COF, or leave the option out")
+
+
 def open_data(files, profile, columns, options: ReadOptions):
     """The procedure of ``files`` (one or more paths, folders, glob patterns): through the
     reading ``profile`` when given, else one plain measurement file with the ``--columns``
     shortcut. A one-line UserError for several files without a profile, or both options."""
     from ..errors import UserError
+
+    refuse_empty(profile, columns)
 
     files = [files] if isinstance(files, str) else list(files or ())
     if profile:
@@ -57,6 +71,7 @@ def data_source(data, profile, columns, options: ReadOptions):
     with ``--columns``) or an opened procedure (``--profile``, or several ``--data``)."""
     from ..errors import UserError
 
+    refuse_empty(profile, columns)
     data = list(data or ())
     if profile and not data:
         raise UserError("--profile needs the exports to read: --data FILE|FOLDER|PATTERN")
