@@ -195,3 +195,19 @@ def test_an_empty_profile_or_column_mapping_is_one_line_not_ignored(guarded, cap
     argv = [a.format(tmp=tmp_path, data=data) for a in argv] + [option, value]
     assert needle in _one_line(capsys, argv)
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("option", ["--set", "--initial-state", "--columns"])
+def test_simulate_options_with_an_empty_value_are_one_line(capsys, tmp_path, option):
+    """`simulate --set ''` (and --initial-state, --columns) simulated at the defaults as if the
+    option were not given, where `run --set ''` and `cea --set ''` refuse."""
+    inputs = tmp_path / "in.csv"
+    inputs.write_text("time,v_r\n0,1\n1,1.5\n2,2\n")
+    line = _one_line(capsys, ["simulate", "ratestate.toml", "--inputs", inputs, option, ""])
+    assert line.endswith(f"{option}: expected NAME=VALUE, got ''")
+
+
+def test_fit_set_with_an_empty_value_is_one_line(guarded, capsys, tmp_path):
+    data = _rig_csv(tmp_path / "rig.csv", (1,))
+    line = _one_line(capsys, ["fit", "--data", data, "--out", tmp_path / "o", "--set", ""])
+    assert line.endswith("--set: expected NAME=VALUE, got ''") and not (tmp_path / "o").exists()

@@ -14,6 +14,8 @@ def _pairs(items, option: str) -> dict[str, str]:
 
     out = {}
     for item in items:
+        if not item.strip(" ,"):   # an unset shell variable: not the same as leaving the option out
+            raise UserError(f"{option}: expected NAME=VALUE, got {item!r}")
         for part in item.split(","):
             if not part.strip():
                 continue
@@ -170,7 +172,7 @@ def command(law, inputs, out, settings, initial, input_hold, columns, rtol, atol
     if out is not None:
         _check_out(out, inputs, law)
     start = _pairs(initial, "--initial-state")
-    mapping = _pairs([columns] if columns else [], "--columns")
+    mapping = _pairs([columns] if columns is not None else [], "--columns")
     result = simulate_law(law, inputs, params=params, initial_state=start, input_hold=input_hold,
                           columns=mapping, rtol=rtol, atol=atol)
     for line in result.attrs["warnings"]:
