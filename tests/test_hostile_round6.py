@@ -211,3 +211,16 @@ def test_fit_set_with_an_empty_value_is_one_line(guarded, capsys, tmp_path):
     data = _rig_csv(tmp_path / "rig.csv", (1,))
     line = _one_line(capsys, ["fit", "--data", data, "--out", tmp_path / "o", "--set", ""])
     assert line.endswith("--set: expected NAME=VALUE, got ''") and not (tmp_path / "o").exists()
+
+
+def test_a_time_scale_sweep_without_a_usable_application_is_not_available():
+    """With no usable application the sweep was `available` with P(stable) null at every f
+    and its "largest departure" placed at f = 0.001, a location no data gave."""
+    from types import SimpleNamespace
+
+    from modelgen import load_model
+    from modelgen.uq import operating
+
+    ms = SimpleNamespace(model=load_model("hoffmann_ostermeyer"), nominal=np.full(3, np.nan))
+    sweep = operating.time_scale_sweep(ms, np.ones(3), frozen=np.full(3, np.nan))
+    assert sweep == {"available": False, "reason": "no usable application: no law to scale"}

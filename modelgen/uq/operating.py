@@ -349,6 +349,8 @@ def time_scale_sweep(ms, s: np.ndarray, frozen: np.ndarray | None = None,
         return {"available": False, "reason": f"law {law.name!r} declares no [similarity] time exponents: the "
                                               "study does not know how its rates scale (docs/model-files.md)"}
     usable = np.isfinite(ms.nominal)
+    if not usable.any():   # else every P(stable) is null and the "largest departure" sits at the first f
+        return {"available": False, "reason": "no usable application: no law to scale"}
     raw = nominal_parameters(ms)
     p, stats, n_valid = [], [], []
     for f in factors:
