@@ -146,7 +146,7 @@ def test_a_drag_equation_error_cannot_correct_is_fitted_by_output_error(tmp_path
 
 def test_rejections_that_are_all_non_identifiable_are_not_called_inadequate():
     """Most applications non-identifiable, the determined ones' residuals clean: the verdict
-    is "not determined" and the sentence says the data do not determine the law; it does
+    is "not identified" and the sentence says the data do not determine the law; it does
     not claim the law does not describe the data. An inadmissible one among the rejected
     keeps "not adequate"."""
     from modelgen.uq import adequacy
@@ -159,7 +159,7 @@ def test_rejections_that_are_all_non_identifiable_are_not_called_inadequate():
                 for i in range(10)]
     usable = np.array([r.status == "ok" for r in records])
     v = adequacy.verdict(records, usable, "Ostermeyer", True)
-    assert v["verdict"] == "not determined" and v["p_stable_determined"] is False
+    assert v["verdict"] == "not identified" and v["p_stable_determined"] is False
     assert "do not determine the Ostermeyer law" in v["sentence"] and "does not describe" not in v["sentence"]
     records[-1] = AppRecord("m", 16, "inadmissible", "beta < 0", strategy="equation-error")
     v = adequacy.verdict(records, usable, "Ostermeyer", True)

@@ -1,7 +1,9 @@
 """Does a law describe the procedure? The per-procedure adequacy verdict of one model.
 
 From every application's record (status, and the residual statistics of
-:mod:`modelgen.identify.adequacy`) the verdict is ``adequate`` unless
+:mod:`modelgen.identify.adequacy`) the verdict is ``adequate`` unless (``not adequate``;
+``not identified`` when every rejected application is non-identifiable and the residuals
+give no reason: the data do not determine the law, which says nothing against it)
 
 * most applications the law was fitted to are rejected (non-identifiable, inadmissible,
   failed, an unstable law, an invalid steady state): fewer than ``MIN_USABLE_SHARE`` of
@@ -16,12 +18,13 @@ From every application's record (status, and the residual statistics of
 * the law explains little: the median explained variance of an output is below
   ``MIN_R2`` (laws with states or inputs).
 
-A procedure whose rejected applications are *all* non-identifiable, while at least
-``MIN_TESTED`` applications determine every parameter and their residuals pass both
-residual checks, gets the verdict ``not determined``, not ``not adequate``: the data do not
+A procedure whose rejected applications are *all* non-identifiable, with no residual reason
+against the law, gets the verdict ``not identified``, not ``not adequate``: the data do not
 determine the law in most applications (a constant-input drag cannot separate ``epsilon``
 from ``T0``), which is a property of the excitation, not evidence that the law does not
-describe the data. Its P(stable) is not determined all the same. Measured on a procedure
+describe the data. Its P(stable) is not determined all the same. When at least
+``MIN_TESTED`` applications determine every parameter and their residuals were tested, the
+sentence says that those residuals do not contradict the law. Measured on a procedure
 the Ostermeyer law generated (``benchmarks/independent_truth.py``: 52 of 80 drags
 non-identifiable, residuals of the 28 stops R² 0.9997): before, the headline read "The
 Ostermeyer law does not describe these data".
@@ -43,7 +46,7 @@ MIN_USABLE_SHARE = 0.5
 MAX_STRUCTURED = 0.6
 MIN_R2 = 0.5
 STRUCTURED_R2 = 0.9
-#: fewest determined applications whose residuals must pass for ``not determined``
+#: fewest determined, residual-tested applications for the sentence that they do not contradict the law
 MIN_TESTED = 5
 
 
@@ -100,24 +103,29 @@ def _residual_reasons(medians: dict) -> list[str]:
     return reasons
 
 
-def _only_undetermined(rejected: dict, residual_reasons: list, n_tested: int, dynamic: bool) -> bool:
-    """Every rejected application is non-identifiable and the determined ones (at least
-    ``MIN_TESTED``, residuals tested) do not contradict the law."""
-    return (bool(rejected) and set(rejected) == {"non-identifiable"} and not residual_reasons
-            and dynamic and n_tested >= MIN_TESTED)
+def _only_unidentified(reasons: list, residual_reasons: list, rejected: dict) -> bool:
+    """True when the law is rejected only because the data do not determine it: every rejected
+    application is non-identifiable and its residuals give no reason. Then nothing says the law
+    does not describe the data (on the law's own data, generated without excitation, it is
+    the truth): the verdict is ``not identified``, not ``not adequate``."""
+    return bool(reasons) and not residual_reasons and set(rejected) == {"non-identifiable"}
 
 
 def _sentence(label: str, reasons: list, determined: bool, n_usable: int, n_fitted: int,
-              undetermined: bool = False) -> str:
-    """The report's sentence of a law that is not adequate or not determined (empty when
-    it is adequate)."""
+              unidentified: bool = False, n_tested: int = 0) -> str:
+    """The report's sentence of a law that is not adequate or not identified (empty when it
+    is adequate). Not identified with at least ``MIN_TESTED`` determined applications whose
+    residuals were tested: those say nothing against the law."""
     if not reasons:
         return ""
-    if undetermined:
-        n_rej = n_fitted - n_usable
-        sentence = (f"The data do not determine the {label} law in most applications ({n_rej} of {n_fitted} "
-                    "non-identifiable; each application's reason names the parameters and why"
-                    f"); the residuals of the {n_usable} that determine it do not contradict the law.")
+    if unidentified and n_tested >= MIN_TESTED:
+        sentence = (f"The data do not determine the {label} law in most applications ({n_fitted - n_usable} of "
+                    f"{n_fitted} non-identifiable; each application's reason names the parameters and why); the "
+                    f"residuals of the {n_usable} that determine it do not contradict the law.")
+    elif unidentified:
+        sentence = (f"The data do not determine the {label} law: " + "; ".join(reasons)
+                    + " (the inputs or states of those applications do not identify its parameters; whether the "
+                    "law describes these data is not known).")
     else:
         sentence = f"The {label} law does not describe these data: " + "; ".join(reasons) + "."
     if not determined:
@@ -137,14 +145,15 @@ def verdict(records, usable: np.ndarray, label: str, dynamic: bool) -> dict:
     with_stats, medians = _residual_medians(records)
     reasons = _rejection_reasons(n_fitted, n_usable, share, rejected)
     residual = _residual_reasons(medians) if dynamic else []
+    unidentified = _only_unidentified(reasons, residual, rejected)
     reasons += residual
     n_tested = sum(1 for r, u in zip(records, usable) if u and any(
         k.startswith(PREFIX + "r2_") and v is not None and np.isfinite(v) for k, v in r.adequacy.items()))
-    undetermined = _only_undetermined(rejected, residual, n_tested, dynamic) and bool(reasons)
+    n_tested = n_tested if dynamic else 0
     determined = bool(n_fitted) and share >= MIN_USABLE_SHARE
-    label_verdict = "adequate" if not reasons else "not determined" if undetermined else "not adequate"
-    return {"verdict": label_verdict, "reasons": reasons,
-            "sentence": _sentence(label, reasons, determined, n_usable, n_fitted, undetermined),
+    return {"verdict": "adequate" if not reasons else "not identified" if unidentified else "not adequate",
+            "reasons": reasons,
+            "sentence": _sentence(label, reasons, determined, n_usable, n_fitted, unidentified, n_tested),
             "p_stable_determined": determined, "n_fitted": n_fitted, "n_usable": n_usable,
             "usable_share": share, "rejected": rejected, "n_with_statistics": len(with_stats),
             "median": medians, "residuals_tested": bool(dynamic),
