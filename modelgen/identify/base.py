@@ -298,12 +298,15 @@ class Signals:
     present, and every regression, mean and band uses only those.
     """
 
-    def __init__(self, app):
-        self.app = app
+    def __init__(self, app, average_step: float | None = None):
+        step = AVERAGE_STEP if average_step is None else average_step
+        k = _block(app, step)
+        self.averaged = k                       # raw samples per sample analysed (1: as sampled)
+        self.app = app if k == 1 else _Averaged(app, k)
         self.id = int(app.id)
-        self.time = np.asarray(app.time, dtype=np.float64)
+        self.time = np.asarray(self.app.time, dtype=np.float64)
         self.n = self.time.size
-        self.dt = _dt(app)
+        self.dt = _dt(app) * k
         self._cache: dict = {}
         self._siblings: list = [self]
 
@@ -381,6 +384,63 @@ class Signals:
     def reader(self) -> dict:
         """The reader's decisions about the application (trimmed, bridged, offsets, ...)."""
         return dict(getattr(self.app, "decisions", None) or {})
+
+
+#: Step (s) the identification works on: data sampled faster are averaged over consecutive
+#: blocks of ``floor(AVERAGE_STEP / dt)`` samples first (:class:`Signals`). Block means keep
+#: every sample's information about what varies slower than a block (the least-squares cost
+#: of a signal constant within a block is the cost of its block means, weighted by the block
+#: length, plus a constant), and the estimator resolves nothing faster: the TV weights
+#: (0.003 s^2, a time scale of sqrt(0.003) = 0.055 s), the inputs' smoothing (0.1 s) and the
+#: output-error grid (0.1 s) are all at least five steps. Without it the smoothers'
+#: discretisation, the noise estimates (raw minus smoothed, its lag-1 autocorrelation) and
+#: the HAC bandwidths are per sample, and their meaning drifted with the rate: at 20 kHz
+#: the smoothing-bias check rejected stops that pass at 1 kHz. 100 Hz data are unchanged.
+AVERAGE_STEP = 0.01
+
+
+def _block(app, step: float) -> int:
+    """Samples per block of :class:`Signals`' averaging (1: none) for an application."""
+    if not step > 0 or getattr(app, "status", "ok") != "ok":
+        return 1
+    dt = _dt(app)
+    n = np.asarray(app.time).size
+    if not (np.isfinite(dt) and dt > 0):
+        return 1
+    k = int(np.floor(step / dt * (1.0 + 1e-9)))
+    return k if k > 1 and n // k >= 8 else 1
+
+
+class _Averaged:
+    """An application seen through block means of ``k`` samples: every (n,) array attribute
+    is averaged over consecutive blocks (the mean of the block's finite samples; NaN where
+    none is), the last ``n mod k`` samples (less than one block) left out; ``rate_hz``
+    divided by ``k``; every other attribute as the application's."""
+
+    def __init__(self, app, k: int):
+        self._app, self._k = app, k
+        self._n = np.asarray(app.time).size
+        self._cache: dict = {}
+
+    @property
+    def rate_hz(self) -> float:
+        return float(self._app.rate_hz) / self._k if getattr(self._app, "rate_hz", None) else float("nan")
+
+    def __getattr__(self, name):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        if name in self._cache:
+            return self._cache[name]
+        value = getattr(self._app, name)
+        if isinstance(value, np.ndarray) and value.ndim == 1 and value.size == self._n and value.dtype.kind in "fiu":
+            m = self._n // self._k
+            blocks = np.asarray(value[:m * self._k], dtype=np.float64).reshape(m, self._k)
+            finite = np.isfinite(blocks)
+            count = finite.sum(axis=1)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                value = np.where(count > 0, np.where(finite, blocks, 0.0).sum(axis=1) / count, np.nan)
+            self._cache[name] = value
+        return value
 
 
 def _outside_range(law: PreparedLaw, signals: Signals) -> str:
@@ -542,8 +602,11 @@ class Estimator:
         seen = mu_s[np.isfinite(signals.raw(column))]
         self.coefficient_stats_ = {"mu_mean": float(seen.mean()), "mu_min": float(seen.min()),
                                    "mu_max": float(seen.max())}
-        self.diagnostics_.update({"n_samples": signals.n, "rate_hz": 1.0 / signals.dt,
+        k = getattr(signals, "averaged", 1)
+        self.diagnostics_.update({"n_samples": signals.n * k, "rate_hz": k / signals.dt,
                                   "tvr_iterations_mu": info.iterations})
+        if k > 1:
+            self.diagnostics_["averaged_samples"] = k
         return mu_s, dmu
 
     def coefficient_column(self) -> str:
