@@ -86,7 +86,7 @@ def test_application_with_a_single_sample_fails_quietly_with_its_reason(procedur
     assert row["status"] == "failed" and row["reason"].startswith("too short: 1 sample(s)")
 
 
-def test_time_column_in_minutes_is_never_an_ok_equation_error_fit(procedure, tmp_path):
+def test_time_column_in_minutes_is_never_an_ok_equation_error_fit(procedure, tmp_path, monkeypatch):
     # the same samples with the time column in minutes: a record of 0.25 "s" whose friction
     # relaxes in 0.05 "s". The TVR weight (0.003 s^2) then smooths the dynamics away, and the
     # equation-error fit used to be `ok` with delta 0.17 +- 0.014 where the data say 5.1 (z = -350)
@@ -100,6 +100,14 @@ def test_time_column_in_minutes_is_never_an_ok_equation_error_fit(procedure, tmp
     minutes.to_parquet(data)
     assert _fit(data, tmp_path / "minutes")[0] == 0
     table = pd.read_csv(tmp_path / "minutes" / "parameters.csv")
+    assert not (table["status"] == "ok").any(), table[["status", "delta", "se_delta"]]
+    # read as 6 kHz, the fit takes 10-ms block means of 60 samples: then not determined; analysed
+    # per sample, the smoothing check names the time column
+    from modelgen.identify import base
+
+    monkeypatch.setattr(base, "AVERAGE_STEP", 0.0)
+    assert _fit(data, tmp_path / "minutes-per-sample")[0] == 0
+    table = pd.read_csv(tmp_path / "minutes-per-sample" / "parameters.csv")
     assert not (table["status"] == "ok").any(), table[["status", "delta", "se_delta"]]
     for reason in table["reason"]:
         assert "the TV smoothing leaves structure in" in reason and "time column is in seconds" in reason
@@ -165,6 +173,11 @@ def test_noise_coloured_by_an_anti_aliasing_filter_is_not_taken_for_smoothing_bi
     z = z[np.isfinite(z)]
     assert np.median(np.abs(z)) < 1.2 and np.mean(np.abs(z) < 3) > 0.85, z
     # the residual is as correlated as before: the former fixed limit refuses every application
+    # (analysed per sample: the 10-ms block means the fit takes of 1-kHz data have a lag-1
+    # correlation of the noise well below 0.8)
+    from modelgen.identify import base
+
+    monkeypatch.setattr(base, "AVERAGE_STEP", 0.0)
     monkeypatch.setattr(equation_error, "NOISE_LAG1_MARGIN", -1.0)
     assert _fit(data, tmp_path / "fixed")[0] == 0
     fixed = pd.read_csv(tmp_path / "fixed" / "parameters.csv")
