@@ -252,19 +252,28 @@ def facts_path(spec: ModelSpec) -> Path:
     return paths.cache_dir() / "symbolic" / key
 
 
+def _memory_key(path: Path, spec: ModelSpec) -> str:
+    """The in-memory key of the cache entry at ``path`` for ``spec``: the entry is keyed by
+    content, but what was read from it names this spec's files (two identical copies of a
+    model in two folders share the entry, not the file names in their messages)."""
+    return "\0".join((str(path), *(str(f) for f in spec.files)))
+
+
 def law_facts(spec: ModelSpec):
     """The :class:`~modelgen.lawsim.facts.LawFacts` of ``spec``'s friction law: read from the
     cache (:func:`facts_path`; no sympy), else built from the derivation (:func:`_derive_cached`,
     which builds them when it derives) and written there. An entry that does not unpickle or
-    holds anything but this law's facts is built again, with a warning."""
+    holds anything but this law's facts is built again, with a warning. The law file they
+    name (``source``) is ``spec``'s, whichever copy of the file the entry was built from."""
     path = facts_path(spec)
-    if str(path) in _MEMORY:
-        return _MEMORY[str(path)]
+    key = _memory_key(path, spec)
+    if key in _MEMORY:
+        return _MEMORY[key]
     facts = _read_facts(path, spec) if path.is_file() else None
     if facts is None:
         facts = _build_facts(spec, path)
-    facts.spec, facts.loader = spec, friction_law_of
-    _MEMORY[str(path)] = facts
+    facts.spec, facts.loader, facts.source = spec, friction_law_of, str(spec.law.path)
+    _MEMORY[key] = facts
     return facts
 
 
@@ -310,29 +319,34 @@ def _build_facts(spec: ModelSpec, path: Path):
     from .lawsim.facts import build
 
     symbolic = _derive_cached(spec)
-    if str(path) in _MEMORY:                      # built by the derivation just made
-        return _MEMORY[str(path)]
+    if _memory_key(path, spec) in _MEMORY:        # built by the derivation just made
+        return _MEMORY[_memory_key(path, spec)]
     facts = build(symbolic.friction_law, spec, symbolic=symbolic)
     store_facts(facts)
     return facts
 
 
 def _derive_cached(spec: ModelSpec):
+    """The derivation of ``spec``: from memory, the disk cache (keyed by content; the law
+    file it names is set to ``spec``'s) or derived and written there."""
     from .symbolic.derive import derive
 
     path = cache_path(spec)
-    if str(path) in _MEMORY:
-        return _MEMORY[str(path)]
+    key = _memory_key(path, spec)
+    if key in _MEMORY:
+        return _MEMORY[key]
     symbolic = _read_cached(path, spec)
-    if symbolic is None:
+    if symbolic is not None:
+        symbolic.friction_law.source = str(spec.law.path)
+    else:
         symbolic = derive(spec)
         try:
             write_bytes(path, pickle.dumps(symbolic, protocol=pickle.HIGHEST_PROTOCOL), fsync=False)
         except OSError:
             pass  # an unwritable cache only costs time
-        _MEMORY[str(path)] = symbolic
+        _MEMORY[key] = symbolic
         if not facts_path(spec).is_file():       # the law's facts are built with the derivation
             law_facts(spec)
-    _MEMORY[str(path)] = symbolic
+    _MEMORY[key] = symbolic
     return symbolic
 

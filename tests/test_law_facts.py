@@ -77,7 +77,7 @@ def test_a_garbled_or_foreign_facts_entry_is_built_again():
     assert path.is_file()
     for bad in (b"not a pickle", pickle.dumps(model_module.law_facts(load_model("hoffmann_coulomb").spec))):
         path.write_bytes(bad)
-        model_module._MEMORY.pop(str(path), None)
+        model_module._MEMORY.pop(model_module._memory_key(path, spec), None)
         with pytest.warns(RuntimeWarning, match="building the law's facts again"):
             facts = model_module.law_facts(spec)
         assert facts.name == spec.law.name and facts.parameter_names == tuple(spec.law.parameters)
