@@ -52,3 +52,47 @@ def test_a_cached_derivation_names_the_file_loaded_not_the_first_builders(tmp_pa
         assert loaded.facts.source == law_file
     finally:
         model_module._MEMORY.clear()
+
+
+def _file_with_a_failed_application(folder: Path) -> tuple[Path, dict]:
+    """A plain file of 3 applications, the 2nd failed (a repeated time stamp) and holding
+    values far outside the others'; returns the path and the ok applications' truth."""
+    import numpy as np
+    import pandas as pd
+
+    rng = np.random.default_rng(4)
+    frames, ok_rows = [], 0
+    for app, (n, mu) in enumerate(((400, 0.40), (900, 0.80), (300, 0.30)), start=1):
+        t = np.arange(n) / 100.0 + 10.0 * app
+        force = 5000.0 if app == 2 else 200.0 * app
+        frame = pd.DataFrame({"time": t, "application": app, "mu": mu + 0.001 * rng.standard_normal(n),
+                              "temperature": 100.0 + 10 * app, "normal_force": force, "velocity": 1.0})
+        if app == 2:
+            frame.loc[500, "time"] = frame.loc[499, "time"]
+        else:
+            ok_rows += n
+        frames.append(frame)
+    path = folder / "failed.csv"
+    pd.concat(frames).to_csv(path, index=False)
+    return path, {"rows": 1600, "analysed": ok_rows}
+
+
+def test_data_info_describes_the_analysed_samples_of_the_ok_applications(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from modelgen.cli import cli as main
+
+    path, truth = _file_with_a_failed_application(tmp_path)
+    result = CliRunner().invoke(main, ["data", "info", str(path), "--json"])
+    assert result.exit_code == 0, result.output
+    info = json.loads(result.output)
+    assert (info["n_ok"], info["n_failed"]) == (2, 1)
+    assert info["n_rows"] == truth["rows"] and info["n_samples"] == truth["analysed"] == 700
+    assert info["ranges"]["normal_force"] == [200.0, 600.0]
+    assert info["ranges"]["mu"][1] < 0.45                               # the failed application's 0.8 is left out
+    assert info["ranges"]["temperature"] == [110.0, 130.0]
+    assert info["duration_s"]["max"] == pytest.approx(4.0) and info["duration_s"]["min"] == pytest.approx(3.0)
+    text = CliRunner().invoke(main, ["data", "info", str(path)]).output
+    assert "samples       700 analysed in 2 ok applications (1,600 rows in the file)" in text

@@ -7,6 +7,7 @@ import math
 import click
 
 from ..data.procfile import MAX_APPLICATIONS
+from ..wording import count as _count
 from ..data.synth import DURATION_RANGE, MAX_TOTAL_SAMPLES, RATE_RANGE
 from .options import FiniteFloat
 from .reading import read_options, reader_options
@@ -96,9 +97,10 @@ def _info_lines(summary: dict, per_application: bool, plot_out) -> list[str]:
     lines = [
         f"file          {summary['path']} ({summary['format']}{_dialect(summary)}, sha256 {summary['sha256'][:12]})",
         f"applications  {summary['n_applications']} ({summary['n_ok']} ok, {summary['n_failed']} failed)",
-        f"samples       {summary['n_samples']:,}",
+        f"samples       {summary['n_samples']:,} analysed in {_count(summary['n_ok'], 'ok application')} "
+        f"({_count(summary['n_rows'], 'row')} in the file)",
         f"rate          {_fmt_spread(summary['rate_hz'], 'Hz')}",
-        f"duration      {_fmt_spread(summary['duration_s'], 's')} per application (loaded phase)",
+        f"duration      {_fmt_spread(summary['duration_s'], 's')} per ok application (loaded phase)",
         f"time          {_fmt_range(r['time'], 's')}",
         f"mu            {_fmt_range(r['mu'])}",
         f"temperature   {_fmt_range(r['temperature'], '°C')}",

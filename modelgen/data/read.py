@@ -1075,8 +1075,10 @@ class Procedure:
         }
 
     def info(self, per_application: bool = False) -> dict:
-        """Summary: counts, sampling rate, durations, value ranges (of the analysed samples),
-        the reader's preparation, problems found; ``per_application`` adds one record per
+        """Summary: counts (``n_rows`` of the file, ``n_samples`` analysed), sampling rate,
+        durations and value ranges, all of the analysed samples of the usable applications
+        (a failed application is not analysed), the reader's
+        preparation, problems found; ``per_application`` adds one record per
         application (id, rows, status, reason and :data:`READER_COLUMNS`)."""
         from .reasons import reason_counts
 
@@ -1091,10 +1093,11 @@ class Procedure:
             "n_applications": len(idx),
             "n_ok": len(ok),
             "n_failed": len(idx) - len(ok),
-            "n_samples": int(sum(a.n_samples for a in idx)),
-            "rate_hz": _spread([a.rate_hz for a in idx]),
-            "duration_s": _spread(_analysed_durations(idx)),
-            "ranges": _value_ranges(idx),
+            "n_rows": int(sum(a.n_samples for a in idx)),
+            "n_samples": int(sum(a.decisions()["n_analysed"] for a in ok)),
+            "rate_hz": _spread([a.rate_hz for a in ok]),
+            "duration_s": _spread(_analysed_durations(ok)),
+            "ranges": _value_ranges(ok),
             "mean_mu": _mean_mu_over(ok),
             "reference_power_w": _reference_power(ok),
             "preparation": self.preparation(),
