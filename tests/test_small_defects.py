@@ -96,3 +96,25 @@ def test_data_info_describes_the_analysed_samples_of_the_ok_applications(tmp_pat
     assert info["duration_s"]["max"] == pytest.approx(4.0) and info["duration_s"]["min"] == pytest.approx(3.0)
     text = CliRunner().invoke(main, ["data", "info", str(path)]).output
     assert "samples       700 analysed in 2 ok applications (1,600 rows in the file)" in text
+
+
+@pytest.mark.parametrize("dangling", [False, True])
+def test_plot_onto_a_symlink_names_the_link_as_the_reason(tmp_path, capsys, dangling):
+    """A link to a figure modelgen wrote is refused for being a link, not as a user's file."""
+    from modelgen.cli import main
+    from modelgen.runtime.provenance import is_modelgen_figure
+
+    path, _ = _file_with_a_failed_application(tmp_path)
+    figure = tmp_path / "overview.png"
+    assert main(["data", "info", str(path), "--plot", str(figure)]) == 0
+    assert is_modelgen_figure(figure)
+    link = tmp_path / "link.png"
+    link.symlink_to(tmp_path / "gone.png" if dangling else figure)
+    before = figure.read_bytes()
+    capsys.readouterr()
+    assert main(["data", "info", str(path), "--plot", str(link)]) == 2
+    line = capsys.readouterr().err.strip()
+    assert "\n" not in line and line.startswith(f"modelgen: {link}: --plot: is a symbolic link")
+    assert "not a figure modelgen wrote" not in line
+    assert ("which does not exist" in line) == dangling
+    assert figure.read_bytes() == before and link.is_symlink()

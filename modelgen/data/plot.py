@@ -37,8 +37,9 @@ def check_plot_target(out, inputs=()) -> None:
     """Refuse a plot destination that cannot be written or must not be, before any work: a
     folder, a path under a file, a folder without write permission, a special file system
     (a real probe, a temporary file created and removed beside the target, decides); one of
-    ``inputs`` (the measurement file); an existing file that is not a figure modelgen wrote
-    (:func:`modelgen.runtime.provenance.is_modelgen_figure`: never overwrite a user's file)."""
+    ``inputs`` (the measurement file); a symbolic link (writing would go through it to the
+    file it names, a modelgen figure or not); an existing file that is not a figure modelgen
+    wrote (:func:`modelgen.runtime.provenance.is_modelgen_figure`: never overwrite a user's file)."""
     from ..runtime.provenance import is_modelgen_figure
 
     out = Path(out)
@@ -51,7 +52,9 @@ def check_plot_target(out, inputs=()) -> None:
             if out.exists() and Path(given).exists() and os.path.samefile(out, given):
                 raise UserError(f"--plot: is the measurement file {os.fspath(given)!r}; give another file name",
                                 source=str(out))
-        if (out.exists() or out.is_symlink()) and (out.is_symlink() or not is_modelgen_figure(out)):
+        if out.is_symlink():
+            raise UserError(_symlink_refusal(out), source=str(out))
+        if out.exists() and not is_modelgen_figure(out):
             raise UserError("--plot: the file exists and is not a figure modelgen wrote; give a new file name "
                             "(modelgen never overwrites a file of yours)", source=str(out))
         parent = out.parent
@@ -61,6 +64,14 @@ def check_plot_target(out, inputs=()) -> None:
         os.unlink(probe)
     except OSError as exc:
         raise UserError(f"--plot: cannot write here ({exc.strerror or exc})", source=str(out)) from None
+
+
+def _symlink_refusal(out: Path) -> str:
+    """The one-line reason a ``--plot`` destination that is a symbolic link is refused."""
+    target = os.readlink(out)
+    pointed = f"to {target!r}" if out.exists() else f"to {target!r}, which does not exist"
+    return (f"--plot: is a symbolic link ({pointed}); modelgen does not write a figure through a link "
+            "(it would change the file the link names): give the figure's own path or a new file name")
 
 
 def plot_procedure(procedure, out, bins: int = 4000) -> Path:
