@@ -118,3 +118,31 @@ def test_plot_onto_a_symlink_names_the_link_as_the_reason(tmp_path, capsys, dang
     assert "not a figure modelgen wrote" not in line
     assert ("which does not exist" in line) == dangling
     assert figure.read_bytes() == before and link.is_symlink()
+
+
+def test_cea_default_batch_of_a_large_cluster_is_clamped_to_the_option_maximum(monkeypatch, capsys):
+    """A Dask cluster of 100 workers: the default --batch is 64 (the option's documented
+    maximum), not 100; a given --batch still counts."""
+    import modelgen.fe.cea as fe_cea
+    import modelgen.runtime.executor as executor_module
+    from modelgen.cli import main
+
+    class Cluster(executor_module.Executor):
+        workers = 100
+
+    seen = []
+
+    class Recorded(fe_cea.CEAOptions):
+        def __init__(self, *args, **kwargs):
+            seen.append(kwargs["batch"])
+            raise UserError("options recorded")
+
+    monkeypatch.setattr(executor_module, "make_executor", lambda workers, scheduler: Cluster())
+    monkeypatch.setattr(fe_cea, "CEAOptions", Recorded)
+    model = str(Path(__file__).parent / "data" / "fe_hoffmann" / "hoffmann_matrix_coulomb.toml")
+    assert main(["cea", model]) == 2
+    assert main(["cea", model, "--batch", "3"]) == 2
+    assert seen == [64, 3]
+    assert main(["cea", model, "--batch", "65"]) == 2 and "1<=x<=64" in capsys.readouterr().err
+    help_text = capsys.readouterr().out if main(["cea", "--help"]) == 0 else ""
+    assert "at most 64" in " ".join(help_text.split())

@@ -8,7 +8,8 @@ the region with its frequency, damping ratio, backward error, accuracy and verdi
 (default) is for reading; ``csv`` and ``json`` carry every float at full precision
 (``repr``: the shortest string that reads back to the same double). ``--workers`` /
 ``--scheduler``: the shifts of each round (``--batch``, default the number of workers) are
-solved in parallel by local processes or a Dask cluster's workers.
+solved in parallel by local processes or a Dask cluster's workers (a default batch is at most
+``CEA_MAX_BATCH``, the option's maximum, however many workers a cluster has).
 """
 
 from __future__ import annotations
@@ -22,9 +23,15 @@ from ..fe.stability import verdict
 
 from ..errors import UserError
 from ..runtime.jsonsafe import json_safe
-from .options import CEA_MAX_SHIFTS, CEA_PER_SHIFT, max_workers, parse_assignments, workers_type
+from .options import CEA_MAX_BATCH, CEA_MAX_SHIFTS, CEA_PER_SHIFT, max_workers, parse_assignments, workers_type
 
 FORMATS = ("table", "csv", "json")
+
+
+def default_batch(workers) -> int:
+    """``--batch`` when not given: the executor's worker count (a Dask cluster's may be any
+    number), within the option's range 1..``CEA_MAX_BATCH``."""
+    return min(max(int(workers or 1), 1), CEA_MAX_BATCH)
 COLUMNS = ("re", "im", "frequency_hz", "damping_ratio", "backward_error", "tolerance", "verdict")
 
 
@@ -44,9 +51,9 @@ COLUMNS = ("re", "im", "frequency_hz", "damping_ratio", "backward_error", "toler
                    "CPUs).")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="A Dask scheduler (tcp://host:port) whose workers solve the shifts of a round.")
-@click.option("--batch", type=click.IntRange(min=1, max=64), default=None,
-              help="Shifts placed per round (default: the number of workers; the eigenvalues depend on it, "
-                   "not on where the shifts run).")
+@click.option("--batch", type=click.IntRange(min=1, max=CEA_MAX_BATCH), default=None,
+              help=f"Shifts placed per round (1..{CEA_MAX_BATCH}; default: the number of workers, at most "
+                   f"{CEA_MAX_BATCH}; the eigenvalues depend on it, not on where the shifts run).")
 def command(model, assignments, region, per_shift, max_shifts, fmt, workers, scheduler, batch):
     """Eigenvalues of the matrix model MODEL (a .toml path) in a region of the complex plane."""
     from ..model import load_model
@@ -69,7 +76,7 @@ def command(model, assignments, region, per_shift, max_shifts, fmt, workers, sch
     refuse_given(loaded.law, params, "--set")
     with make_executor(workers, scheduler) as executor:
         options = CEAOptions(per_shift=per_shift, max_shifts=max_shifts, max_per_shift=max(200, per_shift),
-                             batch=batch or max(int(executor.workers), 1))
+                             batch=batch or default_batch(executor.workers))
         evaluator = loaded.evaluator("sparse", options)
         result = evaluator.solve(params, region, executor=executor)[0]
     if result.method == "invalid":

@@ -52,6 +52,8 @@ FE_MAP = click.IntRange(0, 200)
 #: ``cea``: eigenvalues per shift and the shift budget
 CEA_PER_SHIFT = click.IntRange(1, 2000)
 CEA_MAX_SHIFTS = click.IntRange(1, 1000)
+#: the most shifts ``cea --batch`` places per round (given or defaulted from a cluster's workers)
+CEA_MAX_BATCH = 64
 #: waiting for a Dask scheduler to answer, s
 SCHEDULER_TIMEOUT = FiniteFloat(0.1, 600.0)
 #: fit: TVR weights, s^2 (default 0.003; see modelgen.identify.tvr)
