@@ -146,3 +146,22 @@ def test_cea_default_batch_of_a_large_cluster_is_clamped_to_the_option_maximum(m
     assert main(["cea", model, "--batch", "65"]) == 2 and "1<=x<=64" in capsys.readouterr().err
     help_text = capsys.readouterr().out if main(["cea", "--help"]) == 0 else ""
     assert "at most 64" in " ".join(help_text.split())
+
+
+@pytest.mark.parametrize("command", ["docs", "generate"])
+def test_docs_and_generate_refuse_one_model_given_twice_as_run_does(tmp_path, capsys, command):
+    from modelgen.cli import main
+
+    out = tmp_path / "out"
+    model_file = str(MODELS / "hoffmann_coulomb.toml")
+    for args, needle in ((["hoffmann_coulomb", "hoffmann_coulomb"], "MODEL: 'hoffmann_coulomb' is given twice"),
+                         (["hoffmann_coulomb", model_file],
+                          f"MODEL: {model_file!r} and 'hoffmann_coulomb' are both model 'hoffmann_coulomb'")):
+        capsys.readouterr()
+        assert main([command, *args, "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err == f"modelgen: {needle}"
+        assert not out.exists()
+    capsys.readouterr()
+    assert main(["run", "--models", "hoffmann_coulomb,hoffmann_coulomb", "--out", str(out)]) == 2
+    assert capsys.readouterr().err.strip() == "modelgen: --models: 'hoffmann_coulomb' is given twice"

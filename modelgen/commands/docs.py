@@ -25,11 +25,11 @@ def docs_targets(models, out_dir=None) -> list[Path]:
 @click.option("--check", is_flag=True, help="Do not write; exit 1 naming every page that is missing or stale.")
 def command(models, out, check):
     """Render the derived-equations page of MODELS (names or .toml paths; default: all shipped)."""
-    from ..model import load_model, shipped_models
+    from ..model import shipped_models
     from ..modeldocs import default_out_dir, write_docs
     from . import options as opt
 
-    loaded = [load_model(name) for name in (models or shipped_models())]
+    loaded = opt.load_distinct(models or shipped_models())
     out_dir = Path(out) if out else default_out_dir()
     if not check:
         from ..runtime.provenance import check_generated_targets

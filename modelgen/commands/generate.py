@@ -27,11 +27,11 @@ def command(models, check, out, docs_out):
     from ..codegen import check as check_model
     from ..codegen import generate_model
     from ..codegen.evaluators import cache_folder, is_shipped
-    from ..model import load_model, shipped_models
-
+    from ..model import shipped_models
+    from .options import load_distinct
 
     names = list(models) or shipped_models()
-    loaded = [load_model(name) for name in names]
+    loaded = load_distinct(names)
 
     def folder(model) -> Path:
         # only a checkout's generated/ is written; model files and installed copies use the cache.

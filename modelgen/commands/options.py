@@ -258,3 +258,22 @@ def require_companion(name: str, companion: str, present: bool, why: str = "") -
         option = "--" + name.replace("_", "-")
         raise UserError(f"{option} takes effect only with {companion}, which is not given{why}: "
                         f"add it or leave {option} out")
+
+
+def load_distinct(given_models, what: str = "MODEL") -> list:
+    """The models ``given_models`` name (shipped names or file paths), loaded in order; two
+    entries that are the same model (a name twice, a name and its file, two files with one
+    model name: they would write the same files) are refused in one line, as ``run --models``
+    refuses them."""
+    from ..model import load_model
+
+    loaded, first = [], {}
+    for given in given_models:
+        if str(given) in first.values():
+            raise UserError(f"{what}: {str(given)!r} is given twice")
+        model = load_model(given)
+        if model.name in first:
+            raise UserError(f"{what}: {str(given)!r} and {first[model.name]!r} are both model {model.name!r}")
+        first[model.name] = str(given)
+        loaded.append(model)
+    return loaded
