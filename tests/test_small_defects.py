@@ -165,3 +165,26 @@ def test_docs_and_generate_refuse_one_model_given_twice_as_run_does(tmp_path, ca
     capsys.readouterr()
     assert main(["run", "--models", "hoffmann_coulomb,hoffmann_coulomb", "--out", str(out)]) == 2
     assert capsys.readouterr().err.strip() == "modelgen: --models: 'hoffmann_coulomb' is given twice"
+
+
+@pytest.mark.parametrize("command", ["run", "fit"])
+def test_subcommands_take_the_short_verbosity_options_the_group_takes(tmp_path, capsys, command):
+    """`-q` where `--quiet` works, `-v` where `--verbose` works: the group and run / fit alike."""
+    from modelgen.cli import main
+    from modelgen.runtime import logs
+
+    assert main([command, "--help"]) == 0
+    text = capsys.readouterr().out
+    assert "-q, --quiet" in text and "-v, --verbose" in text
+    missing = str(tmp_path / "missing.csv")
+    try:
+        for flag, level in (("-q", -1), ("--quiet", -1), ("-v", 1), ("--verbose", 1)):
+            logs.configure(0)
+            args = ["--models" if command == "run" else "--model", "hoffmann_coulomb", "--data", missing,
+                    "--out", str(tmp_path / "out")]
+            status = main([command, flag, *args])
+            err = capsys.readouterr().err
+            assert status == 2 and "No such option" not in err, err
+            assert logs.verbosity() == level, (flag, err)
+    finally:
+        logs.configure(0)

@@ -197,8 +197,8 @@ def _set_verbosity(ctx, param, value):
     return value
 
 
-#: ``--quiet``: no progress output (warnings and errors only); exposed to the command
-quiet_option = click.option("--quiet", is_flag=True, callback=_set_verbosity,
+#: ``-q`` / ``--quiet``: no progress output (warnings and errors only); exposed to the command
+quiet_option = click.option("-q", "--quiet", is_flag=True, callback=_set_verbosity,
                             help="No progress output (warnings and errors only).")
 #: ``-v`` / ``--verbose``: details of every stage (DEBUG log lines)
 verbose_option = click.option("-v", "--verbose", count=True, expose_value=False, callback=_set_verbosity,
