@@ -271,7 +271,7 @@ def test_cli_data_info_with_a_profile_and_several_files(capsys):
     out = capsys.readouterr().out
     assert "applications  6 (6 ok, 0 failed)" in out
     assert "normal_force <- 'Fz' [g] x -0.00980665" in out
-    assert "HT-2n-6-4 2_050.csv: 2 application(s), 2 ok" in out
+    assert "HT-2n-6-4 2_050.csv: 2 applications, 2 ok" in out
     assert main(["data", "info", *files[:2]]) == 2
     assert "read through a reading profile (--profile" in capsys.readouterr().err
 

@@ -145,7 +145,7 @@ def test_force_offset_is_estimated_reported_and_applied_only_when_asked(tmp_path
             assert ("subtracted" in rec["reader_notes"]) == (policy != "none")
     assert main(["data", "info", str(path)]) == 0
     out = capsys.readouterr().out
-    assert "F_n offset    estimated in 3 application(s): median -0.7" in out and "not subtracted" in out
+    assert "F_n offset    estimated in 3 applications: median -0.7" in out and "not subtracted" in out
     # auto without unloaded samples: says so, subtracts nothing
     n = LEAD_IN + RAMP + HOLD + LEAD_OUT
     loaded = {k: v[LEAD_IN + RAMP:LEAD_IN + RAMP + HOLD] for k, v in application(1).items()}

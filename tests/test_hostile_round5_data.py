@@ -169,7 +169,7 @@ def test_a_time_column_in_milliseconds_is_said_not_read_as_seconds_in_silence(tm
     assert main(["fit", "--data", str(ms), "--model", "hoffmann_coulomb", "--out", str(tmp_path / "fit"),
                  "--quiet"]) == 0
     out = capsys.readouterr().out
-    assert "reader: 2 application(s): sampling step 10 s (0.1 Hz)" in out and 'time unit "ms"' in out
+    assert "reader: 2 applications: sampling step 10 s (0.1 Hz)" in out and 'time unit "ms"' in out
 
 
 @pytest.mark.slow
@@ -177,7 +177,7 @@ def test_the_time_unit_note_is_on_the_console_of_run(tmp_path, capsys):
     ms = _records(tmp_path / "ms.csv", 1000.0)
     assert main(["run", "--data", str(ms), "--models", "hoffmann_coulomb", "--out", str(tmp_path / "run"),
                  "--bootstrap", "20", "--identification-draws", "0", "--no-sweeps"]) == 0
-    assert "reader: 2 application(s): sampling step 10 s (0.1 Hz)" in capsys.readouterr().out
+    assert "reader: 2 applications: sampling step 10 s (0.1 Hz)" in capsys.readouterr().out
 
 
 def test_an_excel_unicode_text_export_is_read_with_its_encoding_and_named_without(tmp_path, capsys):

@@ -188,3 +188,36 @@ def test_subcommands_take_the_short_verbosity_options_the_group_takes(tmp_path, 
             assert logs.verbosity() == level, (flag, err)
     finally:
         logs.configure(0)
+
+
+def test_counts_in_console_messages_agree_with_their_number(tmp_path, capsys):
+    """"1 application", "1 task", "1 row": no "1 applications"."""
+    import io
+
+    from modelgen.cli import main
+    from modelgen.runtime import logs
+    from modelgen.runtime.progress import Stages
+    from modelgen.wording import count, plural
+
+    assert [count(n, "application") for n in (0, 1, 2, 12961)] == \
+        ["0 applications", "1 application", "2 applications", "12,961 applications"]
+    assert plural(1, "analysis") == "analysis" and plural(3, "analysis") == "analyses"
+    assert plural(2, "eigenvalue") == "eigenvalues" and plural(2, "factorization") == "factorizations"
+
+    stream = io.StringIO()
+    try:
+        logs.configure(0, stream=stream)
+        with Stages(stream=stream, interval=0.0).stage("monte carlo", total=1) as advance:
+            advance(1)
+    finally:
+        logs.configure(0)
+    assert stream.getvalue().splitlines()[0] == "modelgen: monte carlo: 1 task"
+
+    out = tmp_path / "one.csv"
+    assert main(["data", "synth", "--out", str(out), "--applications", "1", "--duration", "10"]) == 0
+    text = capsys.readouterr().out
+    assert "(1 application, " in text and "1 applications" not in text
+    assert main(["data", "info", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "analysed in 1 ok application (" in text and "of 1 application)" in text
+    assert "1 applications" not in text and "application(s)" not in text

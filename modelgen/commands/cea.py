@@ -24,6 +24,7 @@ from ..fe.stability import verdict
 from ..errors import UserError
 from ..runtime.jsonsafe import json_safe
 from .options import CEA_MAX_BATCH, CEA_MAX_SHIFTS, CEA_PER_SHIFT, max_workers, parse_assignments, workers_type
+from ..wording import count
 
 FORMATS = ("table", "csv", "json")
 
@@ -137,8 +138,8 @@ def _text(value) -> str:
 def _table(name: str, result, region, rows: list[dict], counts: dict, overall: str) -> None:
     beyond = int((result.eigenvalues.real >= region[1]).sum())
     right = f", {beyond} of them to the right of Re = {region[1]:g} (found, reported)" if beyond else ""
-    click.echo(f"{name}: {result.eigenvalues.size} eigenvalues in the region{right} "
-               f"({result.method}, {result.factorizations} factorizations, {result.solves} solves, "
+    click.echo(f"{name}: {count(result.eigenvalues.size, 'eigenvalue')} in the region{right} "
+               f"({result.method}, {count(result.factorizations, 'factorization')}, {count(result.solves, 'solve')}, "
                f"{result.seconds:.2f} s, coverage {100 * result.coverage:.1f} %"
                f"{'' if result.complete else ', INCOMPLETE'})")
     click.echo(f"verdict: {overall} ({counts['flutter']} flutter, {counts['divergence']} divergence (real λ > 0), "

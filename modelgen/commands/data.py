@@ -41,28 +41,30 @@ def _preparation_lines(prep: dict, n_apps: int) -> list[str]:
     o = prep["options"]
     lines = [
         f"contact       loaded phase where F_n > {100 * o['contact']:g} % of each application's plateau "
-        f"(95th percentile of |F_n|), held {o['contact_hold']} samples",
-        f"trimmed       {prep['trimmed_before']:,} samples before, {prep['trimmed_after']:,} after the loaded "
-        f"phase (in {prep['applications_trimmed']} of {n_apps} applications); {prep['n_analysed']:,} analysed",
-        f"bridged       {prep['n_bridged']:,} samples with a missing value in {prep['applications_bridged']} "
-        f"application(s) (NaN/inf {prep['n_nonfinite']:,}, spikes {prep['n_spikes']:,}, non-physical "
+        f"(95th percentile of |F_n|), held {_count(o['contact_hold'], 'sample')}",
+        f"trimmed       {_count(prep['trimmed_before'], 'sample')} before, {prep['trimmed_after']:,} after the "
+        f"loaded phase (in {prep['applications_trimmed']} of {_count(n_apps, 'application')}); "
+        f"{prep['n_analysed']:,} analysed",
+        f"bridged       {_count(prep['n_bridged'], 'sample')} with a missing value in "
+        f"{_count(prep['applications_bridged'], 'application')} (NaN/inf {prep['n_nonfinite']:,}, spikes "
+        f"{prep['n_spikes']:,}, non-physical "
         f"excursions {prep['n_excursions']:,}, rows missing {prep['n_rows_inserted']:,}); longest bridged "
         f"gap {o['max_gap']:g} s",
     ]
     if prep.get("n_resampled") or prep.get("applications_resampled"):
-        lines.append(f"resampled     {prep['applications_resampled']} application(s) with irregular time stamps onto "
-                     f"a uniform grid; {prep['n_resampled']:,} samples interpolated between stamps")
+        lines.append(f"resampled     {_count(prep['applications_resampled'], 'application')} with irregular time "
+                     f"stamps onto a uniform grid; {_count(prep['n_resampled'], 'sample')} interpolated between stamps")
     if prep["n_time_filled"]:
-        lines.append(f"time stamps   {prep['n_time_filled']:,} missing time stamp(s) taken from the uniform grid")
+        lines.append(f"time stamps   {_count(prep['n_time_filled'], 'missing time stamp')} taken from the uniform grid")
     off = prep["force_offset_n"]
-    estimate = (f"estimated in {off['n_estimated']} application(s): median {off['median']:.4g} N "
+    estimate = (f"estimated in {_count(off['n_estimated'], 'application')}: median {off['median']:.4g} N "
                 f"(min {off['min']:.4g}, max {off['max']:.4g})" if off else "not estimated (no unloaded samples)")
     policy = prep["force_offset_policy"]
     applied = prep["force_offset_applied"]
     if policy == "none":
         action = "not subtracted (--force-offset none)"
     elif policy == "auto":
-        action = f"subtracted in {applied['n_applications']} application(s) (--force-offset auto)"
+        action = f"subtracted in {_count(applied['n_applications'], 'application')} (--force-offset auto)"
     else:
         action = f"{policy:.4g} N subtracted from every application (--force-offset {policy:g})"
     lines.append(f"F_n offset    {estimate}; {action}")
@@ -213,7 +215,7 @@ def synth(out, procedure, law, scatter, schedule, n_applications, seed, duration
     truth = synthesize(out, n_applications=n_applications, seed=seed, duration=duration, rate=rate,
                        model_error=not no_model_error, procedure=procedure, schedule=schedule, law=law,
                        scatter=scatter, artefacts=artefacts, report=info)
-    click.echo(f"wrote {out} ({info['n_applications']} applications, {info['n_rows']:,} rows, "
+    click.echo(f"wrote {out} ({_count(info['n_applications'], 'application')}, {_count(info['n_rows'], 'row')}, "
                f"{info['procedure']} / {info['schedule']}, artefacts {artefacts}); ground truth {truth}")
 
 
@@ -244,7 +246,7 @@ def _profile_lines(summary: dict, per_application: bool) -> list[str]:
     lines.append(f"files         {summary['n_files']}")
     shown = summary["files"] if per_application or len(summary["files"]) <= 10 else summary["files"][:10]
     for f in shown:
-        lines.append(f"  {f['name']}: {f['n_applications']} application(s), {f['n_ok']} ok")
+        lines.append(f"  {f['name']}: {_count(f['n_applications'], 'application')}, {f['n_ok']} ok")
         meta = {k: v for k, v in f["metadata"].items() if k != "text"}
         if meta:
             lines.append("    " + "; ".join(f"{k}: {v}" for k, v in list(meta.items())[:8])

@@ -9,6 +9,7 @@ import click
 from ..runtime import executor as _executor  # noqa: F401  (its import starts the window of others_busy)
 from . import options as opt
 from .reading import data_source, read_options, reader_options
+from ..wording import count
 
 TVR_WEIGHT = opt.TVR_WEIGHT
 
@@ -109,7 +110,7 @@ def command(data, profile, model, out, columns, jobs, refine, strategy, discover
         raise no_usable(len(fits), [f.reason for f in fits], source=str(procedure.path),
                         prefix=f"{model_obj.name}: ", suffix=f"; per application in {target}")
     used = sorted({f.strategy for f in fits if f.strategy})
-    click.echo(f"fitted {law.name} to {len(fits)} applications by {', '.join(used) or 'no strategy'} "
+    click.echo(f"fitted {law.name} to {count(len(fits), 'application')} by {', '.join(used) or 'no strategy'} "
                f"({counts['ok']} ok, {counts['non-identifiable']} non-identifiable, "
                f"{counts['inadmissible']} inadmissible, {counts['failed']} failed)"
                f" -> {target}")
@@ -213,13 +214,13 @@ def _report_discovery(found, out_dir) -> None:
                           for s, t in pooled.items())
         verdict = {True: "the law's terms", False: "not the law's terms", None: "no law terms to compare"}[
             found.matches_law]
-        click.echo(f"discovery: structure selected from {n} applications with varying inputs: {terms} "
-                   f"({verdict}); alone, {own} of {len(rows)} applications give the law's terms -> "
+        click.echo(f"discovery: structure selected from {count(n, 'application')} with varying inputs: {terms} "
+                   f"({verdict}); alone, {own} of {count(len(rows), 'application')} give the law's terms -> "
                    f"{out_dir / 'discovery.csv'}, {out_dir / 'discovery_terms.csv'}")
     else:
         agree = sum(1 for d in found if d.matches_law)
         why = "; ".join(f"{s}: {n}" for s, n in found.notes.items())
-        click.echo(f"discovery: {agree} of {len(rows)} applications recover the law's terms"
+        click.echo(f"discovery: {agree} of {count(len(rows), 'application')} recover the law's terms"
                    f"{' (' + why + ')' if why else ''} -> {out_dir / 'discovery.csv'}")
 
 
@@ -232,13 +233,14 @@ def _report_coefficient(found, out_dir) -> None:
                    f"{st.parameter[3]:.3g}) scanned per application" if st.parameter else "")
         verdict = {True: "the law's terms", False: "not the law's terms", None: "no law terms to compare"}[
             found.law_matches]
-        click.echo(f"discovery: the coefficient as a law of the speed, from {st.n_applications} applications: "
-                   f"{st.law(found.speed)}{scanned}; unexplained {st.unexplained:.1%}, bootstrap "
-                   f"{st.frequency:.2f} ({verdict}); alone, {own} of {len(found)} applications give the law's terms "
-                   f"-> {out_dir / 'discovery_coefficient.csv'}")
+        click.echo(f"discovery: the coefficient as a law of the speed, from "
+                   f"{count(st.n_applications, 'application')}: {st.law(found.speed)}{scanned}; unexplained "
+                   f"{st.unexplained:.1%}, bootstrap {st.frequency:.2f} ({verdict}); alone, {own} of "
+                   f"{count(len(found), 'application')} give the law's terms -> "
+                   f"{out_dir / 'discovery_coefficient.csv'}")
     elif not st.pooled:
         click.echo(f"discovery: the coefficient as a law of the speed is not pooled ({st.reason}); alone, {own} of "
-                   f"{len(found)} applications give the law's terms -> {out_dir / 'discovery.csv'}")
+                   f"{count(len(found), 'application')} give the law's terms -> {out_dir / 'discovery.csv'}")
     else:
         click.echo(f"discovery: the coefficient is outside the library: {st.reason} -> "
                    f"{out_dir / 'discovery_coefficient.csv'}")

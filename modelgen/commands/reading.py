@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from ..data.options import CONTACT_FRACTION, MAX_GAP_S, ReadOptions
+from ..wording import count as plural_count
 
 
 def reader_options(command):
@@ -87,5 +88,5 @@ def time_unit_lines(notes: dict) -> list[str]:
     times too long)."""
     from ..data.validate import SLOW_STEP_NOTE_START
 
-    return [f"reader: {count} application(s): {note}" for note, count in (notes or {}).items()
+    return [f"reader: {plural_count(count, 'application')}: {note}" for note, count in (notes or {}).items()
             if note.startswith(SLOW_STEP_NOTE_START)]

@@ -9,6 +9,7 @@ import click
 from ..runtime import executor as _executor  # noqa: F401  (its import starts the window of others_busy)
 from . import options as opt
 from .reading import data_source, read_options, reader_options
+from ..wording import count
 
 
 @click.command("run")
@@ -203,13 +204,13 @@ def _echo_results(summary: dict, out_dir, seconds: float) -> None:
         fit = r.get("adequacy", {})
         if not p.get("determined", True):
             used = r["n_applications"]
-            click.echo(f"{name}: P(stable) not determined ({used} application{'' if used == 1 else 's'} usable, "
+            click.echo(f"{name}: P(stable) not determined ({count(used, 'application')} usable, "
                        f"{r['n_failed']} excluded)")
         else:
             click.echo(f"{name}: P(stable) = {p['nominal']:.4f}  [{p['min']:.4f}, {p['max']:.4f}] (alpha = 0), "
                        f"{100 * ci['level']:.0f} % CI {ci['lo']:.4f}..{ci['hi']:.4f} "
                        f"({ci['from']}; bootstrap block {r['bootstrap']['block_length']:g}, {_sequence_note(ci)}), "
-                       f"{r['n_applications']} applications, {r['n_failed']} excluded{_reduced_note(r)}")
+                       f"{count(r['n_applications'], 'application')}, {r['n_failed']} excluded{_reduced_note(r)}")
         given_data = r.get("pooling", {}).get("p_stable")
         if given_data and given_data.get("expected") is not None and "lo" in given_data:
             click.echo(f"{name}: P(stable | data) = {given_data['expected']:.4f}, "

@@ -6,6 +6,7 @@ import click
 
 from ..lawsim import hold as _hold
 from .options import FiniteFloat
+from ..wording import count
 
 
 def _pairs(items, option: str) -> dict[str, str]:
@@ -189,5 +190,5 @@ def command(law, inputs, out, settings, initial, input_hold, columns, rtol, atol
         raise UserError(f"--out: cannot write ({exc.strerror or exc})", source=str(out)) from None
     starts = ", ".join(f"{k} = {v:.6g} ({result.attrs['start_method'][k]})"
                        for k, v in result.attrs["initial_state"].items())
-    click.echo(f"{out}: {len(result['time'])} samples of law {result.attrs['law']!r} "
+    click.echo(f"{out}: {count(len(result['time']), 'sample')} of law {result.attrs['law']!r} "
                f"(inputs {input_hold}); start: {starts or 'no states'}")

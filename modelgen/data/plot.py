@@ -16,6 +16,7 @@ import numpy as np
 
 from ..runtime.atomic import atomic_path
 from ..errors import UserError
+from ..wording import count
 
 
 def _envelope(values: np.ndarray, width: int):
@@ -125,8 +126,8 @@ def plot_procedure(procedure, out, bins: int = 4000) -> Path:
             ax.axvspan(a, b, color="orange", alpha=0.3, linewidth=0)
         for a, b in trimmed:
             ax.axvspan(a, b, color="0.6", alpha=0.25, linewidth=0)
-    axes[0].set_title(f"{procedure.path.name}: {len(procedure.index)} applications, "
-                      f"{total:,} samples" + (f", {len(failed)} failed (shaded)" if failed else "")
+    axes[0].set_title(f"{procedure.path.name}: {count(len(procedure.index), 'application')}, "
+                      f"{count(total, 'sample')}" + (f", {len(failed)} failed (shaded)" if failed else "")
                       + (" (grey: outside the loaded phase, not analysed)" if trimmed else ""))
     axes[-1].set_xlabel("sample number")
     fig.tight_layout()

@@ -53,6 +53,7 @@ from .cea import CEAOptions
 from .model import is_matrix_model
 from .evaluator import SparseEvaluator, max_real_of, resolve_region
 from .stability import DIVERGENCE, FLUTTER, MARGINAL, classify, decisive_max_real, verdict
+from ..wording import count
 
 SOLVERS = ("reduced", "full")
 #: relative frequency gap that separates two unstable modes in the report's table
@@ -280,7 +281,7 @@ class FEStability:
         self._applications = applications
         P = self.full.parameter_array(full)
         op = self.model.system.operating_point(P)
-        self.log(f"{self.model.name}: {n} sets ({self.options.solver} solver)")
+        self.log(f"{self.model.name}: {count(n, 'set')} ({self.options.solver} solver)")
         lam, exact, exact_tol = self._eigenvalues(P, full, op, applications)
         if self.reduced is not None:
             self.report["reduced"]["check"] = self._check(P, max_real_of(lam), op, exact)
@@ -398,7 +399,7 @@ class FEStability:
         points = self._compression_points(P, op, valid)
         if points:
             self.log(f"{self.model.name}: compressing the reduced model (d = {self.reduced.d}) over "
-                     f"{len(points)} sets")
+                     f"{count(len(points), 'set')}")
             self.reduced = self.reduced.compressed(points, self.options.tol)
         basis = self.reduced.basis
         shown = set(self.model.law.parameter_names) | set(self.ranges)

@@ -17,6 +17,8 @@ import sys
 import time
 from contextlib import contextmanager
 
+from ..wording import plural
+
 _log = logging.getLogger("modelgen.progress")
 
 #: seconds between two progress lines of one stage off a terminal
@@ -75,7 +77,7 @@ class Stages:
 
             bar = tqdm(total=total, desc=name, file=self.stream, leave=False, unit=unit)
         elif total:
-            self.log(f"{name}: {total} {unit}s", self.announce)
+            self.log(f"{name}: {total} {plural(total, unit)}", self.announce)
 
         def advance(k: int = 1) -> None:
             state["done"] += k
@@ -106,7 +108,7 @@ class Stages:
         elif tenth > state["tenth"]:
             level = logging.DEBUG
         if level is not None and _log.isEnabledFor(level):
-            _log.log(level, f"{name}: {done}/{total} {unit}s ({100 * done / total:.0f} %)")
+            _log.log(level, f"{name}: {done}/{total} {plural(total, unit)} ({100 * done / total:.0f} %)")
             state["last"] = now
         state["tenth"] = max(state["tenth"], tenth)
 
