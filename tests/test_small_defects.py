@@ -197,7 +197,7 @@ def test_counts_in_console_messages_agree_with_their_number(tmp_path, capsys):
     from modelgen.cli import main
     from modelgen.runtime import logs
     from modelgen.runtime.progress import Stages
-    from modelgen.wording import count, plural
+    from modelgen.runtime.wording import count, plural
 
     assert [count(n, "application") for n in (0, 1, 2, 12961)] == \
         ["0 applications", "1 application", "2 applications", "12,961 applications"]

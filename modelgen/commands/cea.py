@@ -24,7 +24,7 @@ from ..fe.stability import verdict
 from ..errors import UserError
 from ..runtime.jsonsafe import json_safe
 from .options import CEA_MAX_BATCH, CEA_MAX_SHIFTS, CEA_PER_SHIFT, max_workers, parse_assignments, workers_type
-from ..wording import count
+from ..runtime.wording import count
 
 FORMATS = ("table", "csv", "json")
 

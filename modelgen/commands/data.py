@@ -7,7 +7,7 @@ import math
 import click
 
 from ..data.procfile import MAX_APPLICATIONS
-from ..wording import count as _count
+from ..runtime.wording import count as _count
 from ..data.synth import DURATION_RANGE, MAX_TOTAL_SAMPLES, RATE_RANGE
 from .options import FiniteFloat
 from .reading import read_options, reader_options

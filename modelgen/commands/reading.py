@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ..data.options import CONTACT_FRACTION, MAX_GAP_S, ReadOptions
-from ..wording import count as plural_count
+from ..runtime.wording import count as plural_count
 
 
 def reader_options(command):

@@ -9,7 +9,7 @@ import click
 from ..runtime import executor as _executor  # noqa: F401  (its import starts the window of others_busy)
 from . import options as opt
 from .reading import data_source, read_options, reader_options
-from ..wording import count
+from ..runtime.wording import count
 
 
 @click.command("run")

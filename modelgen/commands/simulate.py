@@ -6,7 +6,7 @@ import click
 
 from ..lawsim import hold as _hold
 from .options import FiniteFloat
-from ..wording import count
+from ..runtime.wording import count
 
 
 def _pairs(items, option: str) -> dict[str, str]:

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..runtime.atomic import atomic_path
 from ..errors import UserError
-from ..wording import count
+from ..runtime.wording import count
 
 
 def _envelope(values: np.ndarray, width: int):

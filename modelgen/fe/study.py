@@ -53,7 +53,7 @@ from .cea import CEAOptions
 from .model import is_matrix_model
 from .evaluator import SparseEvaluator, max_real_of, resolve_region
 from .stability import DIVERGENCE, FLUTTER, MARGINAL, classify, decisive_max_real, verdict
-from ..wording import count
+from ..runtime.wording import count
 
 SOLVERS = ("reduced", "full")
 #: relative frequency gap that separates two unstable modes in the report's table

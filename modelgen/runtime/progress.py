@@ -17,7 +17,7 @@ import sys
 import time
 from contextlib import contextmanager
 
-from ..wording import plural
+from .wording import plural
 
 _log = logging.getLogger("modelgen.progress")
 
