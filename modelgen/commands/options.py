@@ -52,6 +52,8 @@ FE_MAP = click.IntRange(0, 200)
 #: ``cea``: eigenvalues per shift and the shift budget
 CEA_PER_SHIFT = click.IntRange(1, 2000)
 CEA_MAX_SHIFTS = click.IntRange(1, 1000)
+#: the most shifts ``cea --batch`` places per round (given or defaulted from a cluster's workers)
+CEA_MAX_BATCH = 64
 #: waiting for a Dask scheduler to answer, s
 SCHEDULER_TIMEOUT = FiniteFloat(0.1, 600.0)
 #: fit: TVR weights, s^2 (default 0.003; see modelgen.identify.tvr)
@@ -195,8 +197,8 @@ def _set_verbosity(ctx, param, value):
     return value
 
 
-#: ``--quiet``: no progress output (warnings and errors only); exposed to the command
-quiet_option = click.option("--quiet", is_flag=True, callback=_set_verbosity,
+#: ``-q`` / ``--quiet``: no progress output (warnings and errors only); exposed to the command
+quiet_option = click.option("-q", "--quiet", is_flag=True, callback=_set_verbosity,
                             help="No progress output (warnings and errors only).")
 #: ``-v`` / ``--verbose``: details of every stage (DEBUG log lines)
 verbose_option = click.option("-v", "--verbose", count=True, expose_value=False, callback=_set_verbosity,
@@ -256,3 +258,22 @@ def require_companion(name: str, companion: str, present: bool, why: str = "") -
         option = "--" + name.replace("_", "-")
         raise UserError(f"{option} takes effect only with {companion}, which is not given{why}: "
                         f"add it or leave {option} out")
+
+
+def load_distinct(given_models, what: str = "MODEL") -> list:
+    """The models ``given_models`` name (shipped names or file paths), loaded in order; two
+    entries that are the same model (a name twice, a name and its file, two files with one
+    model name: they would write the same files) are refused in one line, as ``run --models``
+    refuses them."""
+    from ..model import load_model
+
+    loaded, first = [], {}
+    for given in given_models:
+        if str(given) in first.values():
+            raise UserError(f"{what}: {str(given)!r} is given twice")
+        model = load_model(given)
+        if model.name in first:
+            raise UserError(f"{what}: {str(given)!r} and {first[model.name]!r} are both model {model.name!r}")
+        first[model.name] = str(given)
+        loaded.append(model)
+    return loaded
