@@ -366,7 +366,7 @@ def compare(truth: dict, tool: dict, model: str = "hoffmann_ostermeyer") -> dict
         a = by_id[int(r["application"])]
         f = tool["fit"].get(a["application"], {})
         per.append(dict(application=a["application"], status=f.get("status", r["status"]),
-                        kind=a["kind"],
+                        kind=a["kind"], strategy=f.get("strategy", ""),
                         tool={k: _f(f.get(k)) for k in PARAMS},
                         se={k: _f(f.get(f"se_{k}")) for k in PARAMS},
                         truth={k: a[k] for k in PARAMS},
@@ -390,6 +390,27 @@ def robust_sd(z):
     if z.size < 3:
         return float("nan")
     return float(1.4826 * np.median(np.abs(z - np.median(z))))
+
+
+def per_application_table(per_all: list, key, groups) -> None:
+    """Per group (``key`` of an application's record) and parameter: the median relative
+    error, the median and robust SD of z = (estimate - truth) / se and the coverage of
+    estimate +- 1.96 se."""
+    print("group                      param     n  median|rel err|  median z  robust SD(z)  cover95")
+    for name in groups:
+        group = [p for p in per_all if key(p) == name]
+        for k in PARAMS:
+            est = np.array([p["tool"][k] for p in group])
+            se = np.array([p["se"][k] for p in group])
+            tr = np.array([p["truth"][k] for p in group])
+            ok = np.isfinite(est) & np.isfinite(se) & (se > 0)
+            if not ok.any():
+                print(f"{name:26s} {k:8s}    0  (not reported)")
+                continue
+            rel = np.abs(est[ok] / tr[ok] - 1.0)
+            z = (est[ok] - tr[ok]) / se[ok]
+            print(f"{name:26s} {k:8s} {ok.sum():4d}  {np.median(rel):14.4f}  {np.median(z):8.2f}  "
+                  f"{robust_sd(z):12.2f}  {np.mean(np.abs(z) < 1.96):7.3f}")
 
 
 def main(argv=None) -> int:
@@ -425,21 +446,10 @@ def main(argv=None) -> int:
               f"{c['n']:3d} {c['n_used']:3d} {c['n_flagged']:3d} {c['statuses']}", flush=True)
         (base / f"truth_{seed}.json").write_text(json.dumps(truth, default=float))
     print("\nper application (modelgen fit, Ostermeyer, estimates with a finite se), by status:")
-    print("status            param     n  median|rel err|  median z  robust SD(z)  cover95")
-    for status in ("ok", "non-identifiable"):
-        group = [p for p in per_all if p["status"] == status]
-        for k in PARAMS:
-            est = np.array([p["tool"][k] for p in group])
-            se = np.array([p["se"][k] for p in group])
-            tr = np.array([p["truth"][k] for p in group])
-            ok = np.isfinite(est) & np.isfinite(se) & (se > 0)
-            if not ok.any():
-                print(f"{status:17s} {k:8s}    0  (not reported)")
-                continue
-            rel = np.abs(est[ok] / tr[ok] - 1.0)
-            z = (est[ok] - tr[ok]) / se[ok]
-            print(f"{status:17s} {k:8s} {ok.sum():4d}  {np.median(rel):14.4f}  {np.median(z):8.2f}  "
-                  f"{robust_sd(z):12.2f}  {np.mean(np.abs(z) < 1.96):7.3f}")
+    per_application_table(per_all, lambda p: p["status"], ("ok", "non-identifiable"))
+    print("\nthe ok ones by strategy and kind:")
+    per_application_table([p for p in per_all if p["status"] == "ok"], lambda p: f"{p['strategy']} {p['kind']}",
+                          sorted({f"{p['strategy']} {p['kind']}" for p in per_all if p["status"] == "ok"}))
     kinds = {}
     for p in per_all:
         kinds.setdefault(p["kind"], []).append(p["status"])

@@ -154,3 +154,39 @@ def test_a_grid_coarse_for_the_laws_relaxation_is_refitted_finer():
     assert est.diagnostics_["oe_step_law"] == pytest.approx(0.02)
     for p in ("mu_0", "a", "b", "D_c"):
         assert abs(est.params_[p] / truth[p] - 1.0) < 5e-3, (p, est.params_[p], truth[p])
+
+
+def _independent_drags(tmp_path, monkeypatch, n: int, noise: float):
+    """Drags of benchmarks/independent_truth.py (seed 21: constant speed, 0.4 s force ramps,
+    the Ostermeyer law integrated by scipy) with every sensor noise scaled by ``noise``."""
+    it = benchmark("independent_truth")
+    for k, v in dict(it.NOISE).items():
+        monkeypatch.setitem(it.NOISE, k, v * noise)
+    path = tmp_path / "drags.csv"
+    truth = it.generate(21, n, path, replicates=0, kinds=("drag",))
+    from modelgen.data import open_procedure
+
+    return list(open_procedure(path).applications())[:n], truth["applications"], it.PARAMS
+
+
+def test_force_ramps_at_constant_speed_are_refined_and_do_not_bias_output_error(tmp_path, monkeypatch):
+    """The force is an input of the Ostermeyer law (``r = F_n v``): its 0.4 s ramps on drags
+    at constant speed are refined on their own scale (the speed does not change), and the
+    noise-free twin of each drag is fitted on the default 0.1 s grid with the ridge α, β, γ
+    and δ within 0.03 standard errors of the real noise (the sensor noise scaled by 1e-3,
+    z scaled back). Without the refinement (``grid.FINE = 1``: the regular grid) α was
+    0.23 and 0.21 se off on two of these four drags (β and γ 0.22 and 0.20)."""
+    from modelgen.identify.fit import estimate
+
+    scale = 1e-3
+    apps, truth, params = _independent_drags(tmp_path, monkeypatch, 4, scale)
+    law = load_model("hoffmann_ostermeyer").law
+    for app in apps:
+        est = estimate(app, law, {"strategy": "output-error", "oe_step": 0.1})
+        assert est.status_ == "ok", est.reason_
+        assert est.grid_.n_fine > 0
+        a = truth[app.id - 1]
+        se = dict(zip(est.params_, np.sqrt(np.diag(est.covariance_))))
+        for p in ("alpha", "beta", "gamma", "delta"):
+            z = (est.params_[p] - a[p]) / se[p] * scale
+            assert abs(z) < 0.03, (app.id, p, z)
