@@ -47,7 +47,9 @@ prints per seed: the true P(stable) (realised and expected), the tool's nominal 
 its intervals (identification, the fuzzy α=0 band, sampling), P(stable | data) with its
 interval, whether each holds the truth, the applications in / used / flagged; then per
 parameter the median relative error of the tool's fits against the generator's truth and
-the robust SD of ``z = (estimate - truth) / se`` and the coverage of ``estimate ± 1.96 se``.
+the robust SD of ``z = (estimate - truth) / se`` and the coverage of ``estimate ± 1.96 se``,
+by status and, of the ``ok`` fits, by strategy and kind (equation error on stops, output
+error on drags, ...).
 """
 
 from __future__ import annotations
