@@ -6,6 +6,7 @@ flagged and is used."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from modelgen.identify.population import (
     fit_population,
@@ -168,6 +169,7 @@ def _share_case(seed, n, n_replicates):
     return share_given_data(p), float(np.mean(z[:, 0] < mean[0]))
 
 
+@pytest.mark.slow
 def test_share_sd_includes_the_population_uncertainty_and_is_calibrated():
     with_pop, known = [], []
     for seed in range(30):

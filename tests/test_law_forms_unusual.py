@@ -90,6 +90,7 @@ def test_quadratic_steady_state_with_a_function_of_the_parameters(tmp_path):
         assert got == pytest.approx(expected, abs=1e-6), backend
 
 
+@pytest.mark.slow
 def test_sign_times_abs_law_in_every_evaluator(tmp_path):
     # d/dv sign(v - v0)*abs(v - v0) = 2*abs(v - v0) + DiracDelta terms: the reference
     # evaluator (sympy lambdify) used to stop with NameError: name 'DiracDelta' is not defined

@@ -11,8 +11,9 @@ from __future__ import annotations
 import json
 
 import numpy as np
-
+import pytest
 from tiny_models import speed_law
+
 from modelgen.uq.agreement import compare
 
 
@@ -61,6 +62,7 @@ def test_nothing_to_compare_is_said_so():
 LAW = speed_law(0.37)
 
 
+@pytest.mark.slow
 def test_the_console_summary_and_report_carry_a_disagreement(tmp_path, monkeypatch, capsys):
     """A real study of the linear law (its own synthetic data), where the two agree: the field
     says so and nothing is printed. Then the same study with P(stable | data) moved by +0.3 (a
