@@ -101,14 +101,20 @@ class Evaluator(abc.ABC):
             screen = self._screen = max(1e-8, 1e4 * NEUTRAL_ULPS * np.finfo(np.float64).eps * norm)
         return screen
 
-    def _marginal_as_stable(self, params, values: np.ndarray) -> np.ndarray:
-        """``values`` (max Re) with each marginal set at minus its round-off bound."""
+    def settle_marginal(self, params, values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(values, indices, bounds)``: raw max Re ``values`` (N,) with each marginal set at
+        minus its round-off bound (a copy when any is), and :meth:`marginal_sets`' indices and
+        bounds, for a caller that also records which sets were marginal."""
         values = np.asarray(values, dtype=np.float64)
         hit, tol = self.marginal_sets(params, values)
         if hit.size:
             values = values.copy()
             values[hit] = -tol
-        return values
+        return values, hit, tol
+
+    def _marginal_as_stable(self, params, values: np.ndarray) -> np.ndarray:
+        """``values`` (max Re) with each marginal set at minus its round-off bound."""
+        return self.settle_marginal(params, values)[0]
 
     @abc.abstractmethod
     def validity(self, params) -> tuple[np.ndarray, np.ndarray]:

@@ -181,9 +181,9 @@ class _EvaluatorStep:
         n = len(next(iter(params.values())))
         if n == 0:
             return np.empty(0)
-        values = np.asarray(self.evaluator.max_real(params, neutral=False), dtype=np.float64).reshape(n).copy()
-        hit, bound = self.evaluator.marginal_sets(params, values)
-        values[hit] = -bound          # counted stable, as Evaluator.max_real enters a marginal set
+        raw = np.asarray(self.evaluator.max_real(params, neutral=False), dtype=np.float64).reshape(n)
+        values, hit, bound = self.evaluator.settle_marginal(params, raw)   # counted stable, as max_real does
+        values = values.copy()
         if applications is not None and hit.size:
             at = np.ones(n, dtype=bool) if nominal is None else np.asarray(nominal, dtype=bool).reshape(n)
             self.marginal.update({int(applications[i]): float(b) for i, b in zip(hit, bound) if at[i]})
@@ -197,6 +197,7 @@ class _EvaluatorStep:
         after its max Re, such as a steady coefficient outside [0, 2], is not counted stable);
         None: every one evaluated."""
         from ..evaluator import NEUTRAL_ULPS
+        from ..runtime.wording import count, plural
 
         used = None if records is None else {r.application for r in records if r.usable}
         ids = sorted(a for a in self.marginal if used is None or a in used)
@@ -206,7 +207,7 @@ class _EvaluatorStep:
         return {"applications": k, "ids": ids,
                 "rule": f"|max Re| <= {NEUTRAL_ULPS:g} eps ||A||_F: no mode grows; counted stable (enters as minus "
                         "the bound)",
-                "sentence": (f"{k} application{'' if k == 1 else 's'} counted stable {'is' if k == 1 else 'are'} only "
+                "sentence": (f"{count(k, 'application')} counted stable {plural(k, 'is')} only "
                              "marginally stable: the least damped eigenvalue lies on the imaginary axis within "
                              "round-off (an undamped structure below its flutter boundary), so no mode grows, but the "
                              "verdict rests on damping the model does not have")}
