@@ -53,11 +53,13 @@ TVR_WEIGHT = opt.TVR_WEIGHT
               help="Law parameter values in the law's units, repeatable: the value a [fit] fixed parameter is "
                    "held at (e.g. rate-and-state v_0=1e-5 for a record sliding at um/s) or the start of a "
                    "fitted one (D_c=1e-5).")
+@click.option("--average-step", "average_step", type=opt.AVERAGE_STEP, default=None, metavar="SECONDS",
+              help=opt.AVERAGE_STEP_HELP)
 @reader_options
 @opt.quiet_option
 @opt.verbose_option
 def command(data, profile, model, out, columns, jobs, refine, strategy, discover, discover_degree, discover_pool,
-            discover_consistency, alpha_mu, alpha_T, set_values, contact, max_gap, force_offset, quiet):
+            discover_consistency, alpha_mu, alpha_T, set_values, average_step, contact, max_gap, force_offset, quiet):
     """Fit the friction law of MODEL to each application; write OUT/parameters.csv.
 
     One row per application: the strategy, the law parameters (tribometer units), their
@@ -83,7 +85,7 @@ def command(data, profile, model, out, columns, jobs, refine, strategy, discover
     values = _numbers(_pairs(set_values, "--set"), "--set")
 
     options = {"refine": refine, "strategy": strategy}
-    for name, value in (("alpha_mu", alpha_mu), ("alpha_T", alpha_T)):
+    for name, value in (("alpha_mu", alpha_mu), ("alpha_T", alpha_T), ("average_step", average_step)):
         if value is not None:   # finite: the option's type refuses nan and inf
             options[name] = value
     column_map = parse_column_mapping(columns)
@@ -106,6 +108,8 @@ def command(data, profile, model, out, columns, jobs, refine, strategy, discover
     target = out_dir / "parameters.csv"
     if not counts["ok"] and not counts["non-identifiable"] and not counts["inadmissible"]:
         from ..data.reasons import no_usable
+
+        _echo_time_unit_notes(procedure)    # the cause may be the time base: said before the stop
 
         raise no_usable(len(fits), [f.reason for f in fits], source=str(procedure.path),
                         prefix=f"{model_obj.name}: ", suffix=f"; per application in {target}")

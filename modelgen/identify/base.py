@@ -47,6 +47,10 @@ class FitOptions:
     max_iter: Gauss–Newton iterations of the least-squares strategies.
     trace_points: samples kept in ``ApplicationFit.trace`` (0: no trace).
     tvr_tol: convergence tolerance of the TVR iterations.
+    average_step: block length (s) data sampled faster are averaged over before any
+        strategy sees them (``--average-step``; None: :data:`AVERAGE_STEP`, 0.01 s); a step
+        at or below the sampling step analyses every sample. Positive and at most
+        :data:`MAX_AVERAGE_STEP`, else a one-line error.
     """
 
     alpha_mu: float = 0.003
@@ -63,6 +67,11 @@ class FitOptions:
     max_iter: int = 40
     trace_points: int = 500
     tvr_tol: float = 1e-3
+    average_step: float | None = None
+
+    def __post_init__(self):
+        if self.average_step is not None:
+            check_average_step(self.average_step, "fit option average_step")
 
     @classmethod
     def coerce(cls, options) -> FitOptions:
@@ -311,12 +320,12 @@ class Signals:
         self._siblings: list = [self]
 
     @staticmethod
-    def together(apps) -> list[Signals]:
+    def together(apps, average_step: float | None = None) -> list[Signals]:
         """The :class:`Signals` of several applications (one fit task's) that smooth together:
         the first request of a column's smoothing smooths that column of every one of them
         at once (:func:`.tvr.smooth_many`, the same numbers as alone), and the quadratic
         smoothing of an input with one factorisation for all of the same length and step."""
-        out = [Signals(app) for app in apps]
+        out = [Signals(app, average_step) for app in apps]
         usable = [sig for sig in out if getattr(sig.app, "status", "ok") == "ok"]
         for sig in usable:
             sig._siblings = usable
@@ -397,6 +406,27 @@ class Signals:
 #: the HAC bandwidths are per sample, and their meaning drifted with the rate: at 20 kHz
 #: the smoothing-bias check rejected stops that pass at 1 kHz. 100 Hz data are unchanged.
 AVERAGE_STEP = 0.01
+#: the longest block a user may ask for (``--average-step``), s: the inputs' smoothing and
+#: the output-error grid work at 0.1 s, so a longer block averages away what they resolve
+MAX_AVERAGE_STEP = 0.1
+
+
+def check_average_step(value, where: str) -> float:
+    """``value`` as the block length of :class:`Signals` (s): finite, positive and at most
+    :data:`MAX_AVERAGE_STEP`; else a one-line :class:`~modelgen.errors.UserError` naming ``where``."""
+    import math
+
+    from modelgen.errors import UserError
+
+    try:
+        step = float(value)
+    except (TypeError, ValueError):
+        raise UserError(f"{where}: {value!r} is not a number of seconds") from None
+    if not (math.isfinite(step) and 0.0 < step <= MAX_AVERAGE_STEP):
+        raise UserError(f"{where}: {value!r} s is outside (0, {MAX_AVERAGE_STEP:g}] s (the block the data are "
+                        f"averaged over; default {AVERAGE_STEP:g} s, a step at or below the sampling step "
+                        "analyses every sample)")
+    return step
 
 
 def _block(app, step: float) -> int:
@@ -548,6 +578,24 @@ def failed(app_id, prepared: PreparedLaw, reason: str, diagnostics=None, strateg
                           {p: float("nan") for p in prepared.params}, diagnostics or {}, strategy=strategy)
 
 
+def _too_few(present: int, signals: Signals, application) -> str:
+    """Why an application of ``present`` (< 20) analysed samples is not fitted. Where the
+    samples are block means (:data:`AVERAGE_STEP`) the reason says so, and where the loaded
+    phase lasts less than a second (a time column in minutes or hours read as seconds) it
+    says that first: "only 13 samples" of a record of 800 named neither."""
+    k = signals.averaged
+    if k == 1:
+        return f"only {present} samples (need >= 20)"
+    n = np.asarray(application.time).size
+    span = signals.n * signals.dt
+    blocks = (f"{present} block means of {k} samples ({k * _dt(application):.3g} s, --average-step; "
+              f"{n} samples at {k / signals.dt:.4g} Hz over {span:.3g} s; need >= 20)")
+    if span < 1.0:
+        return (f"loaded phase of {span:.3g} s only (is the time column in seconds? a column in minutes or hours is "
+                f"read through a reading profile with the time unit \"min\" or \"h\"): {blocks}")
+    return f"only {blocks}"
+
+
 class Estimator:
     """Base of the identification strategies (see module doc)."""
 
@@ -566,7 +614,7 @@ class Estimator:
 
     def _start(self, application, signals) -> Signals | None:
         """Reset learned values; None (and a failed result) when the application cannot be fitted."""
-        self.signals_ = signals if signals is not None else Signals(application)
+        self.signals_ = signals if signals is not None else Signals(application, self.options.average_step)
         self.params_ = {p: float("nan") for p in self.law.params}
         self.covariance_ = None
         self.status_, self.reason_, self.strategy_ = "failed", "", self.strategy
@@ -581,7 +629,7 @@ class Estimator:
             return None
         present = int(np.count_nonzero(np.isfinite(self.signals_.raw(self.coefficient_column()))))
         if present < 20:
-            self.reason_ = f"only {present} samples (need >= 20)"
+            self.reason_ = _too_few(present, self.signals_, application)
             return None
         outside = _outside_range(self.law, self.signals_)
         if outside:

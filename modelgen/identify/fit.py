@@ -156,7 +156,7 @@ def estimate(app, law, options=None, signals: Signals | None = None) -> Estimato
     prepared = prepare(law)
     opts = FitOptions.coerce(options)
     strategy = choose_strategy(prepared, opts)
-    signals = signals if signals is not None else Signals(app)
+    signals = signals if signals is not None else Signals(app, opts.average_step)
     if strategy in SIMULATING and _equation_error_possible(prepared):
         start = output_error_start(EquationError(prepared, opts).fit(app, signals))
         est = STRATEGIES[strategy](prepared, opts, start=start).fit(app, signals)
@@ -395,7 +395,7 @@ def fit_applications(apps, laws: dict, options=None, finish=None) -> list[dict]:
 
 def _fit_each(apps, laws: dict, opts: FitOptions, finish) -> list[dict]:
     out = []
-    for app, signals in _smoothed_together(apps):
+    for app, signals in _smoothed_together(apps, opts.average_step):
         row = {}
         for name, law in laws.items():
             lacking = _absent_columns(app, law)
@@ -419,7 +419,7 @@ def _fit_each(apps, laws: dict, opts: FitOptions, finish) -> list[dict]:
 TOGETHER = 16
 
 
-def _smoothed_together(apps):
+def _smoothed_together(apps, average_step: float | None = None):
     """``(application, Signals)`` pairs, in order, the signals of up to :data:`TOGETHER`
     consecutive applications smoothing together (the same numbers as alone); ``apps`` may be
     a stream (read :data:`TOGETHER` at a time)."""
@@ -430,7 +430,7 @@ def _smoothed_together(apps):
         group = list(islice(it, TOGETHER))
         if not group:
             return
-        yield from zip(group, Signals.together(group))
+        yield from zip(group, Signals.together(group, average_step))
 
 
 def _absent_columns(app, law: PreparedLaw) -> str:
