@@ -85,8 +85,9 @@ def time_unit_lines(notes: dict) -> list[str]:
     """Console lines for the reader's notes (note -> applications) that the time column may
     not be in seconds (a sampling step of 1 s or more: a millisecond column read as seconds;
     a fit of a law with dynamics on such a record is `ok` with every time constant 1000
-    times too long)."""
-    from ..data.validate import SLOW_STEP_NOTE_START
+    times too long; a loaded phase shorter than 1 s: a column in minutes or hours, every
+    time constant 60 or 3600 times too short)."""
+    from ..data.validate import TIME_UNIT_NOTE_STARTS
 
     return [f"reader: {plural_count(count, 'application')}: {note}" for note, count in (notes or {}).items()
-            if note.startswith(SLOW_STEP_NOTE_START)]
+            if note.startswith(TIME_UNIT_NOTE_STARTS)]

@@ -466,6 +466,19 @@ class _Seconds:
         return out
 
 
+def _plain(column):
+    """A Parquet column as plain values: a dictionary-encoded column (pandas' ``category``
+    dtype) decoded, a decimal column (``decimal128``, as databases export) as float64 (a
+    decimal's 38 digits do not fit a float: the nearest float64, as for a CSV number)."""
+    import pyarrow as pa
+
+    if pa.types.is_dictionary(column.type):
+        column = column.dictionary_decode()
+    if pa.types.is_decimal(column.type):
+        column = column.cast(pa.float64())
+    return column
+
+
 def _check_parquet_types(pf, mapping: dict[str, str], path: Path) -> None:
     import pyarrow as pa
 
@@ -473,7 +486,10 @@ def _check_parquet_types(pf, mapping: dict[str, str], path: Path) -> None:
     for name in COLUMNS:
         col = mapping[name]
         typ = schema.field(col).type
-        if pa.types.is_integer(typ) or pa.types.is_floating(typ) or (name == "time" and _is_temporal(typ)):
+        if pa.types.is_dictionary(typ):
+            typ = typ.value_type          # a pandas categorical column: read by its values (_plain)
+        if (pa.types.is_integer(typ) or pa.types.is_floating(typ) or pa.types.is_decimal(typ)
+                or (name == "time" and _is_temporal(typ))):
             continue
         text = pa.types.is_string(typ) or pa.types.is_large_string(typ)
         if name == "application" and text:
@@ -512,8 +528,8 @@ def _parquet_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
             with pq.ParquetFile(path, memory_map=True) as part:
                 for batch in part.iter_batches(batch_size=BATCH_ROWS, row_groups=[group], columns=cols,
                                                use_threads=False):
-                    out = {name: readers[name](batch.column(cols.index(mapping[name]))) for name in SIGNALS}
-                    out["application"] = batch.column(cols.index(mapping["application"]))
+                    out = {name: readers[name](_plain(batch.column(cols.index(mapping[name])))) for name in SIGNALS}
+                    out["application"] = _plain(batch.column(cols.index(mapping["application"])))
                     yield out
     except (pa.ArrowException, OSError) as exc:
         raise DataFileError(f"cannot read Parquet data ({_brief(exc)})", source=str(path)) from None
@@ -568,7 +584,9 @@ def _check_units(path: Path, header: list[str], units: list[str], mapping: dict[
             continue                       # a label of the id column ("Nr.", "No."): no unit
         if key not in {u.replace(" ", "") for u in CSV_UNITS[name]} and not _same_unit(unit, name):
             raise DataFileError(f"column {column!r} is in {unit!r} by the units row (line 2); the reader expects "
-                                f"{_UNIT_SHOWN[name]}: convert the column or remove the units row", source=str(path))
+                                f"{_UNIT_SHOWN[name]}: convert the column, or read the file through a reading "
+                                f"profile, which converts units (docs/data.md); without the units row the column "
+                                f"would be read in {_UNIT_SHOWN[name]} as it stands", source=str(path))
 
 
 def _same_unit(unit: str, name: str) -> bool:

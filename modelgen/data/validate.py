@@ -279,10 +279,16 @@ def _excursions(name: str, values: np.ndarray, rows, time, opts: ReadOptions):
 
 def _percent_hint(name: str, values: np.ndarray) -> str:
     """For a COF column whose median lies in (2, 200]: it is likely in percent (a coefficient
-    of 0.4 written 40), which the failure says, with the way to read it."""
+    of 0.4 written 40), which the failure says, with the way to read it; for one whose median
+    lies in [-2, 0): a COF signed with the sliding direction (``F_t / F_n`` of a rig run the
+    other way), read by its magnitude through a reading profile."""
     if name != "mu":
         return ""
     finite = values[np.isfinite(values)]
+    if finite.size and -2.0 <= float(np.median(finite)) < 0.0:
+        return ("; the column looks like a COF signed with the sliding direction (median "
+                f"{float(np.median(finite)):.4g}): read the file through a reading profile with "
+                "mu = { column = ..., absolute = true }")
     if not finite.size or not 2.0 < float(np.median(finite)) <= 200.0:
         return ""
     return ("; the column looks like a COF in percent (median "
@@ -312,6 +318,50 @@ def _missing_values(prep: Preparation, analysed: dict, rows, opts: ReadOptions) 
         flagged |= hits
         if flagged.any():
             prep.flagged[name] = np.flatnonzero(flagged)
+    return problems
+
+
+#: measured channels checked for saturation (the controlled inputs are not: a rig may export
+#: the normal force or the speed as its set-point, exactly constant on a plateau)
+SATURATION_CHANNELS = ("mu", "temperature")
+#: consecutive samples exactly at a channel's extreme from which on it is saturated
+SATURATION_RUN = 20
+#: ... when at most this fraction of its other consecutive samples repeat a value (a channel
+#: that resolves its own noise: a quantised one holds every level for a while)
+SATURATION_REPEATS = 0.2
+
+
+def _saturated(prep: Preparation, analysed: dict, rows) -> list[str]:
+    """The problem of a measured channel held exactly at its maximum or minimum for
+    :data:`SATURATION_RUN` or more consecutive samples while its other samples vary from one
+    to the next: a sensor at the end of its range, or a value clipped by the export. Read
+    as data, the flat top entered every fit and mean as the measured value (a COF clipped at
+    0.40 gave a mean of 0.413 for 0.428). The application fails naming the channel and row."""
+    problems = []
+    for name in SATURATION_CHANNELS:
+        if name in prep.absent:
+            continue
+        values = analysed[name]
+        finite = np.isfinite(values)
+        if np.count_nonzero(finite) < 2 * SATURATION_RUN:
+            continue
+        lo, hi = float(np.min(values[finite])), float(np.max(values[finite]))
+        if not lo < hi:
+            continue
+        for label, extreme in (("maximum", hi), ("minimum", lo)):
+            at = values == extreme
+            starts, ends = _runs(at)
+            k = int(np.argmax(ends - starts))
+            run = int(ends[k] - starts[k])
+            others = finite & ~at
+            pairs = others[1:] & others[:-1]
+            repeats = np.count_nonzero(pairs & (values[1:] == values[:-1])) / max(np.count_nonzero(pairs), 1)
+            if run >= SATURATION_RUN and repeats <= SATURATION_REPEATS:
+                problems.append(f"{name} saturated: held at its {label} {extreme:.6g} for {run} consecutive samples "
+                                f"from {where(rows, analysed['time'], int(starts[k]))} ({int(at.sum())} sample(s) "
+                                "at that value, the channel's other samples vary from one to the next): a sensor "
+                                "at the end of its range or a value clipped by the export, not a measurement")
+                break
     return problems
 
 
@@ -399,6 +449,41 @@ SLOW_STEP_S = 1.0
 SLOW_STEP_NOTE_START = "sampling step "
 
 
+#: a loaded phase shorter than this (s) makes the reader say that the time column is read in
+#: seconds: a braking is seconds to minutes long (the law's time constants are seconds), and
+#: a column in minutes or hours read as seconds shortens it 60 or 3600 times (a 100 Hz
+#: record of 8 s in minutes reads as 0.13 s at 6 kHz; nothing else in the file says so)
+SHORT_PHASE_S = 1.0
+#: how that note starts (``modelgen fit`` and ``run`` print it)
+SHORT_PHASE_NOTE_START = "loaded phase shorter than "
+#: a sliding speed (95th percentile of the loaded phase, m/s) beyond any brake or tribometer
+#: (a disc of a 400 km/h train slides at well under 100 m/s): the column is in other units
+FAST_SPEED_MS = 200.0
+#: how that note starts
+FAST_SPEED_NOTE_START = "sliding speed above "
+#: the starts of every note that a column's unit (the time base, the speed) may be wrong
+#: (printed on the console of ``fit`` and ``run``)
+TIME_UNIT_NOTE_STARTS = (SLOW_STEP_NOTE_START, SHORT_PHASE_NOTE_START, FAST_SPEED_NOTE_START)
+
+
+def _short_phase_note() -> str:
+    """The note on an application whose loaded phase lasts less than :data:`SHORT_PHASE_S`
+    (the same text for every one, so that the console counts them on one line; the duration
+    and rate are in ``data info``): the time column may be in minutes or hours."""
+    return (f"{SHORT_PHASE_NOTE_START}{SHORT_PHASE_S:g} s, the time column read in seconds: a column in minutes "
+            "or hours is read through a reading profile with the time unit \"min\" or \"h\" (docs/data.md)")
+
+
+def _time_base_notes(prep: Preparation, time: np.ndarray, h: float) -> None:
+    """Note an application whose time column may not be in seconds: sampled at a step of
+    :data:`SLOW_STEP_S` or more (milliseconds read as seconds), or loaded for less than
+    :data:`SHORT_PHASE_S` (minutes or hours read as seconds)."""
+    if h >= SLOW_STEP_S:
+        prep.notes.append(_slow_step_note(h))
+    if float(np.nanmax(time) - np.nanmin(time)) < SHORT_PHASE_S:
+        prep.notes.append(_short_phase_note())
+
+
 def _slow_step_note(h: float) -> str:
     """The note on an application sampled at a step of ``h`` >= :data:`SLOW_STEP_S` seconds:
     the step a millisecond column read as seconds gives (1 kHz reads as 1 s, 100 Hz as 10 s),
@@ -423,6 +508,11 @@ def _velocity_sign(prep: Preparation, arrays: dict) -> None:
         prep.n_negative_velocity = int(np.count_nonzero(v < 0))
     if prep.n_negative_velocity:
         prep.notes.append(VELOCITY_SIGN_NOTE)
+    speed = np.abs(v[np.isfinite(v)])
+    if speed.size and float(np.percentile(speed, 95)) > FAST_SPEED_MS:
+        prep.notes.append(f"{FAST_SPEED_NOTE_START}{FAST_SPEED_MS:g} m/s (95th percentile of the loaded phase), "
+                          "beyond any brake or tribometer, the velocity column read in m/s: a column in mm/s, km/h "
+                          "or rpm is read through a reading profile with its unit (docs/data.md)")
 
 
 def prepare_application(arrays: dict, first_row: int, options: ReadOptions | None = None,
@@ -455,8 +545,7 @@ def prepare_application(arrays: dict, first_row: int, options: ReadOptions | Non
     if isinstance(frame, list):
         return prep.fail(frame, _rate(sampling_step(time[prep.start:prep.stop])))
     prep.rate_hz = _rate(frame.h)
-    if frame.h >= SLOW_STEP_S:
-        prep.notes.append(_slow_step_note(frame.h))
+    _time_base_notes(prep, time[prep.start:prep.stop], frame.h)
     prep.grid = (frame.t0, frame.h)
     prep.inserted_at, prep.inserted_count = frame.inserted_at, frame.inserted_count
     prep.n_time_filled = frame.n_filled
@@ -468,7 +557,8 @@ def prepare_application(arrays: dict, first_row: int, options: ReadOptions | Non
     _velocity_sign(prep, arrays)
     analysed = apply_preparation(arrays, prep)
     rows = _file_rows(prep, first_row, frame, time)
-    problems = _missing_values(prep, analysed, rows, opts) or _zero_coefficient(prep, analysed)
+    problems = (_missing_values(prep, analysed, rows, opts) or _zero_coefficient(prep, analysed)
+                or _saturated(prep, analysed, rows))
     if problems:
         return prep.fail(problems)
     missing = _missing_mask(prep, analysed)
