@@ -114,19 +114,35 @@ class ProfiledProcedure(Procedure):
             yield app_id, arrays, first_row
 
     def _pieces(self, record: bool = False):
-        app_id = 0
+        """(id, arrays, first line, source, metadata, absent) of every application, in order.
+        With ``split = "column"`` the last application of a file and the first of the next
+        are one application when they have the same id and the time runs on from one to the
+        other (an export cut into files of so many rows): joined, its source names both."""
+        app_id, pending = 0, None
         for path in self.files:
             export = self._read(path)
             if record:
                 self.file_metadata[path.name] = export.metadata
-            n_before = app_id
-            for arrays, first_row, label, meta, absent in self._applications(export):
-                app_id += 1
-                yield app_id, arrays, first_row, f"{path.name}{label}", meta, absent
+            pieces = [(arrays, first_row, label, f"{path.name}{label}", meta, absent)
+                      for arrays, first_row, label, meta, absent in self._applications(export)]
             if record:
-                self.file_counts[path.name] = app_id - n_before
-                if app_id == n_before:
+                self.file_counts[path.name] = len(pieces)
+                if not pieces:
                     raise DataFileError("no data rows under the header", source=str(path))
+            if pending is not None and pieces and _continues(pending, pieces[0]):
+                pieces[0] = _joined(pending, pieces[0])
+            elif pending is not None:
+                app_id += 1
+                yield (app_id, *pending[:1], pending[1], *pending[3:])
+            pending = None
+            if pieces and self.profile.split == "column":
+                pieces, pending = pieces[:-1], pieces[-1]
+            for arrays, first_row, _, source, meta, absent in pieces:
+                app_id += 1
+                yield app_id, arrays, first_row, source, meta, absent
+        if pending is not None:
+            app_id += 1
+            yield (app_id, *pending[:1], pending[1], *pending[3:])
 
     def _read(self, path: Path) -> Export:
         p = self.profile
@@ -273,6 +289,25 @@ def _derived_speed(time: np.ndarray, displacement: np.ndarray, alpha: float) -> 
     _, w = smooth_on_stamps(np.where(weights > 0, d, 0.0), t, alpha, weights=weights)
     out[stamped] = w
     return out
+
+
+def _continues(before: tuple, after: tuple) -> bool:
+    """Whether the piece ``after`` (the first application of a file) continues ``before``
+    (the last of the file before it): the same id, the same columns, and its first time
+    stamp after the other's last (pieces: (arrays, first line, label, source, meta, absent))."""
+    if before[2] != after[2] or before[5] != after[5]:
+        return False
+    t0, t1 = before[0]["time"], after[0]["time"]
+    t0, t1 = t0[np.isfinite(t0)], t1[np.isfinite(t1)]
+    return bool(t0.size and t1.size and t1[0] > t0[-1])
+
+
+def _joined(before: tuple, after: tuple) -> tuple:
+    """One application of two pieces (:func:`_continues`); its first line is the first piece's
+    (rows in its messages count on from there), its source names both files."""
+    arrays = {k: np.concatenate([before[0][k], after[0][k]]) for k in before[0]}
+    source = f"{before[3]} + {after[3]} (one application across two files)"
+    return arrays, before[1], before[2], source, before[4], before[5]
 
 
 def _label(value) -> str:
