@@ -1,0 +1,320 @@
+"""Seventh hostile round, the measurement side and the command line: lab exports written
+from docs/data.md and the README alone (a time column in minutes or hours, a velocity in
+mm/s, a COF signed with the direction or clipped at the end of its range, Parquet columns
+as pandas and databases write them), and the block length of the fit as an option. Each
+test asserts the numbers read against the numbers written, or a one-line refusal (exit
+status 2), or the note that says what the file does not.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from modelgen.cli import main
+
+HEADER = "time,application,mu,temperature,normal_force,velocity"
+
+
+def _procedure(n_app=3, rate=100.0, seconds=4.0, seed=0):
+    """(rows (n, 6), mean COF per application): stop brakings with a COF that relaxes to a
+    level of its own, a force ramp-in and unloaded rows before and after each (noise only)."""
+    rng = np.random.default_rng(seed)
+    rows, means, t0 = [], [], 0.0
+    for k in range(1, n_app + 1):
+        lead, n = int(0.3 * rate), int(seconds * rate)
+        t = t0 + np.arange(n + 2 * lead) / rate
+        tau = np.arange(n) / rate
+        fn = rng.normal(0.0, 0.2, t.size)
+        fn[lead:lead + n] = 200.0 * np.minimum(1.0, 0.1 + tau / 2.0) + rng.normal(0.0, 0.5, n)
+        v = np.full(t.size, 3.0)
+        v[lead:lead + n] = 3.0 * (1 - 0.8 * tau / seconds)
+        mu = rng.normal(0.0, 3.0, t.size)
+        level = 0.35 + 0.03 * k
+        mu[lead:lead + n] = level + (0.3 - level) * np.exp(-tau / 1.5) + rng.normal(0.0, 0.003, n)
+        means.append(float(np.mean(mu[lead:lead + n])))
+        temp = 60.0 + 10.0 * k + np.concatenate([np.zeros(lead), 20 * (1 - np.exp(-tau / 5)),
+                                                 np.full(lead, 20 * (1 - np.exp(-seconds / 5)))])
+        rows.append(np.column_stack([t, np.full(t.size, k), mu, temp, fn, v]))
+        t0 = t[-1] + 5.0
+    return np.vstack(rows), means
+
+
+def _csv(path, rows, header=HEADER, time_factor=1.0, sep=",", units=None):
+    lines = [header.replace(",", sep)] + ([units] if units else [])
+    lines += [sep.join([f"{r[0] * time_factor:.10g}", str(int(r[1]))] + [f"{x:.9g}" for x in r[2:]]) for r in rows]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def _one_line(capsys, argv):
+    status = main([str(a) for a in argv])
+    err = capsys.readouterr().err.strip()
+    assert status == 2 and len(err.splitlines()) == 1 and "Traceback" not in err, (status, err)
+    return err
+
+
+def _info(capsys, path):
+    assert main(["data", "info", "--json", str(path)]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+# --- the block length of the fit is an option (--average-step, FitOptions.average_step) -------------
+
+@pytest.mark.parametrize("value", ["0", "-0.01", "1", "0.2", "nan", "inf", "ten"])
+@pytest.mark.parametrize("command", ["fit", "run"])
+def test_an_average_step_out_of_range_is_one_line(tmp_path, capsys, command, value):
+    """Non-positive, absurd (longer than the fit's own 0.1 s grid) or non-numbers: one line,
+    exit status 2, before any work (the output folder is not made)."""
+    path = _csv(tmp_path / "p.csv", _procedure(n_app=1)[0])
+    out = tmp_path / "out"
+    err = _one_line(capsys, [command, "--data", path, "--out", out, "--average-step", value])
+    assert "--average-step" in err and "No such option" not in err and not out.exists()
+
+
+def test_the_average_step_keyword_is_checked_in_python():
+    from modelgen.errors import UserError
+    from modelgen.identify.base import AVERAGE_STEP, MAX_AVERAGE_STEP, FitOptions
+
+    assert FitOptions().average_step is None and AVERAGE_STEP == 0.01 and MAX_AVERAGE_STEP == 0.1
+    for bad in (0.0, -1.0, float("nan"), 0.5):
+        with pytest.raises(UserError, match="average_step"):
+            FitOptions(average_step=bad)
+    from modelgen.commands import options
+
+    assert options.AVERAGE_STEP.max == MAX_AVERAGE_STEP   # the CLI's range is the API's
+
+
+def test_the_average_step_sets_the_blocks_every_strategy_sees(tmp_path):
+    """A 1 kHz record: the default fits 10-sample block means (10 ms), --average-step 0.005
+    5-sample ones, a step below the sampling step every sample (the diagnostics say so),
+    and the fitted Coulomb level is the mean of what was analysed in every case."""
+    from modelgen.data import open_procedure
+    from modelgen.identify.fit import FitOptions, estimate, prepare
+    from modelgen.model import load_model
+
+    rows, means = _procedure(n_app=1, rate=1000.0, seconds=2.0)
+    app = next(open_procedure(_csv(tmp_path / "k.csv", rows)).applications())
+    law = prepare(load_model("hoffmann_coulomb").symbolic.friction_law)
+    seen = {}
+    for step in (None, 0.005, 1e-4):
+        est = estimate(app, law, FitOptions(average_step=step))
+        assert est.status_ == "ok"
+        seen[step] = est.diagnostics_.get("averaged_samples", 1)
+        assert est.params_["mu"] == pytest.approx(means[0], abs=2e-4)
+    assert seen == {None: 10, 0.005: 5, 1e-4: 1}
+
+
+# --- a time column in minutes or hours is said, not read as seconds in silence ----------------------
+
+@pytest.mark.parametrize("factor", [1 / 60, 1 / 3600])
+def test_a_time_column_in_minutes_or_hours_is_noted_per_application(tmp_path, capsys, factor):
+    """A 100 Hz record with its time in minutes read as 6 kHz (hours: 360 kHz), every braking
+    0.07 s long (0.001 s): each application now carries a note naming the time unit and the
+    way to read it; the same record in seconds gets none."""
+    rows, _ = _procedure()
+    info = _info(capsys, _csv(tmp_path / "m.csv", rows, time_factor=factor))
+    assert [a["status"] for a in info["applications"]] == ["ok"] * 3
+    assert all("loaded phase shorter than 1 s, the time column read in seconds" in a["reader_notes"]
+               and '"min" or "h"' in a["reader_notes"] for a in info["applications"])
+    plain = _info(capsys, _csv(tmp_path / "s.csv", rows))
+    assert [a["reader_notes"] for a in plain["applications"]] == ["", "", ""]
+
+
+def test_a_fit_on_minutes_says_the_time_base_before_it_stops(tmp_path, capsys):
+    """Fitted, each 8 s braking in minutes is 13 block means of 10 ms: every application was
+    'only 13 samples (need >= 20)' of 800 samples, and the stop said nothing of the time.
+    Now the console says the time base, and the reason names the block means and asks."""
+    rows, _ = _procedure(seconds=8.0)
+    path = _csv(tmp_path / "m.csv", rows, time_factor=1 / 60)
+    out = tmp_path / "fit"
+    assert main(["fit", "--data", str(path), "--model", "hoffmann_coulomb", "--out", str(out), "-q"]) == 2
+    captured = capsys.readouterr()
+    assert "reader: 3 applications: loaded phase shorter than 1 s" in captured.out
+    assert "loaded phase of N s only" in captured.err and len(captured.err.strip().splitlines()) == 1
+    import csv
+
+    reasons = [r["reason"] for r in csv.DictReader(open(out / "parameters.csv"))]
+    assert all(r.startswith("loaded phase of 0.13 s only") and "is the time column in seconds?" in r
+               and "block means of 60 samples" in r for r in reasons), reasons
+
+
+def test_a_units_row_in_minutes_is_refused_without_advice_that_reads_it_wrong(tmp_path, capsys):
+    """A units row saying `min` is refused; the advice was 'remove the units row', which
+    reads the minutes as seconds in silence. Now it names the reading profile."""
+    rows, _ = _procedure(n_app=1)
+    path = _csv(tmp_path / "u.csv", rows, time_factor=1 / 60, sep=";", units="min;-;-;°C;N;m/s")
+    err = _one_line(capsys, ["data", "info", path])
+    assert "'min' by the units row" in err and "reading profile" in err and "remove the units row" not in err
+
+
+def test_a_time_column_in_minutes_read_through_a_profile_is_seconds(tmp_path, capsys):
+    rows, means = _procedure()
+    path = _csv(tmp_path / "u.csv", rows, time_factor=1 / 60, sep=";", units="min;-;-;°C;N;m/s")
+    profile = tmp_path / "min.toml"
+    profile.write_text('[file]\nseparator = ";"\nunits_row = true\n[applications]\nsplit = "column"\n'
+                       'column = "application"\n[columns]\ntime = { column = "time", unit = "min" }\n'
+                       'mu = { column = "mu" }\ntemperature = { column = "temperature", unit = "°C" }\n'
+                       'normal_force = { column = "normal_force" }\nvelocity = { column = "velocity" }\n')
+    from modelgen.data import open_profiled
+
+    apps = list(open_profiled(profile, path).applications())
+    assert [a.rate_hz for a in apps] == pytest.approx([100.0] * 3, rel=1e-6)
+    assert [float(np.mean(a.mu)) for a in apps] == pytest.approx(means, abs=1e-9)
+    assert all("loaded phase shorter" not in " ".join(a.decisions.get("reader_notes", "")) for a in apps)
+
+
+# --- other columns in other units, or signed ------------------------------------------------------
+
+def test_a_velocity_in_mm_per_second_is_noted_on_the_console(tmp_path, capsys):
+    """A speed column in mm/s (3000 for 3 m/s) was read as 3 km/s without a word and every
+    fit was `ok`; now a note per application (one console line for all of them)."""
+    rows, _ = _procedure()
+    rows[:, 5] *= 1000.0
+    path = _csv(tmp_path / "v.csv", rows)
+    info = _info(capsys, path)
+    assert all(a["reader_notes"].startswith("sliding speed above 200 m/s") for a in info["applications"])
+    assert main(["fit", "--data", str(path), "--model", "hoffmann_coulomb", "--out", str(tmp_path / "f"), "-q"]) == 0
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("reader:")]
+    assert lines == [lines[0]] and lines[0].startswith("reader: 3 applications: sliding speed above 200 m/s")
+    assert _info(capsys, _csv(tmp_path / "s.csv", _procedure()[0]))["applications"][0]["reader_notes"] == ""
+
+
+def test_a_cof_signed_with_the_direction_says_how_to_read_it(tmp_path, capsys):
+    rows, _ = _procedure()
+    rows[rows[:, 1] == 2, 2] *= -1.0
+    info = _info(capsys, _csv(tmp_path / "n.csv", rows))
+    assert [a["status"] for a in info["applications"]] == ["ok", "failed", "ok"]
+    reason = info["applications"][1]["reason"]
+    assert reason.startswith("mu outside [0, 2]") and "signed with the sliding direction" in reason
+    assert "absolute = true" in reason
+
+
+# --- a channel clipped at the end of its range ----------------------------------------------------
+
+def test_a_cof_clipped_at_the_end_of_its_range_fails_naming_channel_and_row(tmp_path, capsys):
+    """A COF channel clipped at 0.40 (the export's range) in application 3 was read as
+    measured: `ok`, mean 0.399 for 0.41. Now it fails naming the channel, value and row; the
+    others stay `ok` with their means as written."""
+    rows, means = _procedure()
+    loaded = (rows[:, 1] == 3) & (rows[:, 4] > 10)
+    rows[loaded, 2] = np.minimum(rows[loaded, 2], 0.40)
+    info = _info(capsys, _csv(tmp_path / "c.csv", rows))
+    apps = info["applications"]
+    assert [a["status"] for a in apps] == ["ok", "ok", "failed"]
+    assert apps[2]["reason"].startswith("mu saturated: held at its maximum 0.4 for ")
+    assert "row" in apps[2]["reason"]
+    assert info["mean_mu"]["max"] == pytest.approx(means[1], abs=1e-6)
+
+
+def test_quantised_or_set_point_channels_are_not_called_saturated(tmp_path, capsys):
+    """What holds a value on purpose is not clipping: a COF written to 0.01 (every level held
+    for a while), a temperature at 1 °C resolution that levels off, and a normal force and
+    speed written as the controller's set-point, exactly constant on their plateau."""
+    rows, _ = _procedure()
+    rows[:, 2] = np.round(rows[:, 2], 2)
+    rows[:, 3] = np.round(rows[:, 3])
+    loaded = rows[:, 4] > 10
+    rows[loaded, 4] = np.minimum(np.round(rows[loaded, 4]), 200.0)
+    rows[loaded, 5] = np.maximum(np.round(rows[loaded, 5], 1), 1.0)
+    info = _info(capsys, _csv(tmp_path / "q.csv", rows))
+    assert [a["status"] for a in info["applications"]] == ["ok"] * 3, [a["reason"] for a in info["applications"]]
+
+
+# --- Parquet as pandas and databases write it -------------------------------------------------------
+
+def _parquet(path, rows, **columns):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    names = HEADER.split(",")
+    data = {n: pa.array(rows[:, i]) for i, n in enumerate(names)}
+    data["application"] = pa.array(rows[:, 1].astype(np.int64))
+    data.update(columns)
+    pq.write_table(pa.table(data), path)
+    return path
+
+
+def test_a_categorical_id_column_is_read_by_its_values(tmp_path, capsys):
+    """pandas writes a ``category`` column as a Parquet dictionary: ids as text ("1", "2")
+    or numbers in one were refused as 'not numeric'."""
+    import pyarrow as pa
+
+    rows, means = _procedure()
+    text = pa.array([str(int(i)) for i in rows[:, 1]]).dictionary_encode()
+    for ids in (text, pa.array(rows[:, 1].astype(np.int32)).dictionary_encode()):
+        info = _info(capsys, _parquet(tmp_path / "c.parquet", rows, application=ids))
+        assert [a["id"] for a in info["applications"]] == [1, 2, 3]
+        assert [a["status"] for a in info["applications"]] == ["ok"] * 3
+
+
+def test_a_decimal_column_is_read_as_its_numbers(tmp_path, capsys):
+    """A database export's ``decimal128`` COF was refused as 'not numeric'."""
+    import decimal
+
+    import pyarrow as pa
+
+    rows, _ = _procedure()
+    mu = pa.array([decimal.Decimal(f"{x:.5f}") for x in rows[:, 2]], pa.decimal128(12, 5))
+    path = _parquet(tmp_path / "d.parquet", rows, mu=mu)
+    from modelgen.data import open_procedure
+
+    apps = list(open_procedure(path).applications())
+    assert [a.status for a in apps] == ["ok"] * 3
+    for app, k in zip(apps, (1, 2, 3)):
+        sel = (rows[:, 1] == k) & np.isin(rows[:, 0], app.time)
+        assert sel.sum() == app.mu.size
+        assert np.allclose(app.mu, [float(f"{x:.5f}") for x in rows[sel, 2]], rtol=0, atol=1e-15)
+
+
+# --- an application split across two export files ------------------------------------------------
+
+LINK = """
+[file]
+separator = ";"
+decimal = ","
+units_row = true
+[applications]
+split = "column"
+column = "Nr"
+[columns]
+time = { column = "Zeit", unit = "s" }
+mu = { column = "Reibwert" }
+temperature = { column = "Temp", unit = "°C" }
+normal_force = { column = "Fn", unit = "N" }
+velocity = { column = "v", unit = "km/h" }
+"""
+
+
+def _link(path, rows):
+    """A LINK-like export: metadata lines, a header, a units row, semicolons, decimal commas,
+    the speed in km/h."""
+    lines = ["LINK M2800 export", "Program: AK Master", "Section: 5 Fade", "", "Zeit;Nr;Reibwert;Temp;Fn;v",
+             "s;-;-;°C;N;km/h"]
+    lines += [";".join([f"{r[0]:.4f}", str(int(r[1]))] + [f"{x:.6g}" for x in r[2:5]] + [f"{r[5] * 3.6:.6g}"])
+              .replace(".", ",") for r in rows]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def test_an_application_cut_across_two_export_files_is_one_application(tmp_path):
+    """An export cut into files in the middle of braking 2 read as four applications (two
+    halves of 2, each `ok`, the count and both means wrong). The same id running on in time
+    from one file into the next is now one application, its source naming both files; an id
+    whose time restarts in the next file stays two."""
+    from modelgen.data import open_profiled
+
+    rows, means = _procedure()
+    cut = int(np.flatnonzero(rows[:, 1] == 2)[200])
+    (tmp_path / "link.toml").write_text(LINK)
+    a, b = _link(tmp_path / "a.csv", rows[:cut]), _link(tmp_path / "b.csv", rows[cut:])
+    proc = open_profiled(tmp_path / "link.toml", [a, b])
+    apps = list(proc.applications())
+    assert [x.id for x in apps] == [1, 2, 3] and [x.status for x in apps] == ["ok"] * 3
+    assert apps[1].source == "a.csv Nr 2 + b.csv Nr 2 (one application across two files)"
+    assert [float(np.mean(x.mu)) for x in apps] == pytest.approx(means, abs=1e-6)
+    assert [x["n_applications"] for x in proc.info()["files"]] == [2, 1]   # counted once, in its first file
+    later = rows[cut:].copy()
+    later[:, 0] -= later[0, 0]                    # the second file's clock starts again
+    apps = list(open_profiled(tmp_path / "link.toml", [a, _link(tmp_path / "c.csv", later)]).applications())
+    assert len(apps) == 4
