@@ -318,3 +318,16 @@ def test_an_application_cut_across_two_export_files_is_one_application(tmp_path)
     later[:, 0] -= later[0, 0]                    # the second file's clock starts again
     apps = list(open_profiled(tmp_path / "link.toml", [a, _link(tmp_path / "c.csv", later)]).applications())
     assert len(apps) == 4
+
+
+def test_parameters_csv_says_how_many_samples_each_block_mean_holds(tmp_path):
+    """docs/identification.md: `averaged_samples` in parameters.csv says k; the column was
+    never written. A 1 kHz record fitted at --average-step 0.002: k = 2 in every row."""
+    import csv
+
+    path = _csv(tmp_path / "k.csv", _procedure(n_app=2, rate=1000.0, seconds=2.0)[0])
+    out = tmp_path / "fit"
+    assert main(["fit", "--data", str(path), "--model", "hoffmann_coulomb", "--out", str(out), "-q",
+                 "--average-step", "0.002", "--jobs", "1"]) == 0
+    rows = list(csv.DictReader(open(out / "parameters.csv")))
+    assert [r["averaged_samples"] for r in rows] == ["2", "2"] and [r["status"] for r in rows] == ["ok", "ok"]

@@ -579,6 +579,8 @@ def parameter_rows(fits: list[ApplicationFit]) -> list[dict]:
                               if k.startswith(("rmse_sim_", "r2_", "se_shared_", adequacy.PREFIX))))
     # samples left out where the law's output is not defined (a hold): columns when any fit has them
     rmse += [k for k in UNDEFINED_COLUMNS if any(k in f.diagnostics for f in fits)]
+    # samples per block mean where the data were averaged (--average-step): a column when any fit was
+    rmse += [k for k in ("averaged_samples",) if any(k in f.diagnostics for f in fits)]
     rows = [_parameter_row(f, bands, rmse) for f in fits]
     names = list(dict.fromkeys(k for r in rows for k in r))
     return [{k: r.get(k, np.nan) for k in names} for r in rows]
