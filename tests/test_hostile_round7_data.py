@@ -107,7 +107,7 @@ def test_the_average_step_sets_the_blocks_every_strategy_sees(tmp_path):
 
 # --- a time column in minutes or hours is said, not read as seconds in silence ----------------------
 
-@pytest.mark.parametrize("factor", [1 / 60, 1 / 3600])
+@pytest.mark.parametrize("factor", [1 / 60, 1 / 3600, 1 / 86400])
 def test_a_time_column_in_minutes_or_hours_is_noted_per_application(tmp_path, capsys, factor):
     """A 100 Hz record with its time in minutes read as 6 kHz (hours: 360 kHz), every braking
     0.07 s long (0.001 s): each application now carries a note naming the time unit and the
@@ -116,7 +116,7 @@ def test_a_time_column_in_minutes_or_hours_is_noted_per_application(tmp_path, ca
     info = _info(capsys, _csv(tmp_path / "m.csv", rows, time_factor=factor))
     assert [a["status"] for a in info["applications"]] == ["ok"] * 3
     assert all("loaded phase shorter than 1 s, the time column read in seconds" in a["reader_notes"]
-               and '"min" or "h"' in a["reader_notes"] for a in info["applications"])
+               and '"min", "h" or "d"' in a["reader_notes"] for a in info["applications"])
     plain = _info(capsys, _csv(tmp_path / "s.csv", rows))
     assert [a["reader_notes"] for a in plain["applications"]] == ["", "", ""]
 
@@ -331,3 +331,13 @@ def test_parameters_csv_says_how_many_samples_each_block_mean_holds(tmp_path):
                  "--average-step", "0.002", "--jobs", "1"]) == 0
     rows = list(csv.DictReader(open(out / "parameters.csv")))
     assert [r["averaged_samples"] for r in rows] == ["2", "2"] and [r["status"] for r in rows] == ["ok", "ok"]
+
+
+def test_a_file_separated_by_spaces_names_the_separator_not_a_missing_column(tmp_path, capsys):
+    """A header `time  application  mu ...` (runs of spaces) was 'missing column time;
+    columns present: time  application  mu ...': the names were there."""
+    rows, _ = _procedure(n_app=1)
+    lines = ["  ".join(HEADER.split(","))] + ["  ".join(f"{x:.6g}" for x in r) for r in rows]
+    (tmp_path / "w.csv").write_text("\n".join(lines) + "\n")
+    err = _one_line(capsys, ["data", "info", tmp_path / "w.csv"])
+    assert "apart by spaces" in err and 'separator = "whitespace"' in err

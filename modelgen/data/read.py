@@ -312,8 +312,20 @@ def _missing(mapping: dict[str, str], present: list[str], path: Path) -> None:
             shown = ", ".join(present[:12]) + (" ..." if len(present) > 12 else "")
             near = _near_column(col, present)
             hint = f" ('{near}' differs only in case, spaces or a unit: --columns {name}={near})" if near else ""
+            hint = hint or _whitespace_hint(present)
             raise DataFileError(f"missing column {col!r}{mapped}; columns present: {shown}{hint}",
                                 source=str(path))
+
+
+def _whitespace_hint(present: list[str]) -> str:
+    """For a header read as one column that holds several names apart by spaces (a file
+    separated by runs of spaces, as some rig software and ``numpy.savetxt`` write it): the
+    separators a plain file takes, and the profile key that reads it."""
+    if len(present) != 1 or len(present[0].split()) < 2:
+        return ""
+    return (f" (the header is one field of {len(present[0].split())} names apart by spaces: a plain file is "
+            "separated by commas, semicolons or tabs; read this one through a reading profile with "
+            "separator = \"whitespace\", docs/data.md)")
 
 
 def _near_column(column: str, present: list[str]) -> str | None:

@@ -470,8 +470,9 @@ def _short_phase_note() -> str:
     """The note on an application whose loaded phase lasts less than :data:`SHORT_PHASE_S`
     (the same text for every one, so that the console counts them on one line; the duration
     and rate are in ``data info``): the time column may be in minutes or hours."""
-    return (f"{SHORT_PHASE_NOTE_START}{SHORT_PHASE_S:g} s, the time column read in seconds: a column in minutes "
-            "or hours is read through a reading profile with the time unit \"min\" or \"h\" (docs/data.md)")
+    return (f"{SHORT_PHASE_NOTE_START}{SHORT_PHASE_S:g} s, the time column read in seconds: a column in minutes, "
+            "hours or days (a spreadsheet's serial date) is read through a reading profile with the time unit "
+            "\"min\", \"h\" or \"d\" (docs/data.md)")
 
 
 def _time_base_notes(prep: Preparation, time: np.ndarray, h: float) -> None:
