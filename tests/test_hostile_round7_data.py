@@ -341,3 +341,18 @@ def test_a_file_separated_by_spaces_names_the_separator_not_a_missing_column(tmp
     (tmp_path / "w.csv").write_text("\n".join(lines) + "\n")
     err = _one_line(capsys, ["data", "info", tmp_path / "w.csv"])
     assert "apart by spaces" in err and 'separator = "whitespace"' in err
+
+
+def test_a_float32_time_column_too_coarse_for_its_clock_is_named(tmp_path, capsys):
+    """A float32 time column of Unix seconds resolves 128 s: every application failed for a
+    repeated time stamp and nothing named the type. Now one line naming the column, its type
+    and its resolution; a float32 procedure clock (40 000 s + t, 4 ms resolution) is read."""
+    import pyarrow as pa
+
+    rows, means = _procedure()
+    unix = pa.array((rows[:, 0] + 1.7e9).astype(np.float32))
+    err = _one_line(capsys, ["data", "info", _parquet(tmp_path / "u.parquet", rows, time=unix)])
+    assert "column 'time' is float" in err and "resolves only 128 s" in err
+    clock = pa.array((rows[:, 0] + 4.0e4).astype(np.float32))
+    info = _info(capsys, _parquet(tmp_path / "c.parquet", rows, time=clock))
+    assert [a["status"] for a in info["applications"]] == ["ok"] * 3

@@ -491,6 +491,30 @@ def _plain(column):
     return column
 
 
+class _ShortFloatTime:
+    """A Parquet time column of float32 (or float16) as float64 seconds, refused in one line
+    where its precision is coarser than its sampling: float32 holds 24 bits, so a clock of
+    Unix seconds (1.7e9) resolves 128 s and every stamp of a braking is the same value
+    (each application then failed for 'time stamp repeated', nothing said of the type)."""
+
+    def __init__(self, column: str, path: Path):
+        self.column, self.path = column, path
+
+    def __call__(self, column) -> np.ndarray:
+        values = _to_numpy(column)
+        finite = values[np.isfinite(values)]
+        if finite.size > 1:
+            steps = np.diff(finite)
+            if np.count_nonzero(steps == 0) > 0.1 * steps.size:
+                top = float(np.max(np.abs(finite)))
+                raise DataFileError(
+                    f"column {self.column!r} is {column.type} (a {np.finfo(values.dtype).bits}-bit float): at "
+                    f"t = {top:.6g} it resolves only {float(np.spacing(values.dtype.type(top))):.3g} s, and "
+                    f"{np.count_nonzero(steps == 0)} of {steps.size} consecutive stamps are equal; store the time "
+                    "as float64, a timestamp or seconds from the start", source=str(self.path))
+        return values.astype(np.float64)
+
+
 def _check_parquet_types(pf, mapping: dict[str, str], path: Path) -> None:
     import pyarrow as pa
 
@@ -532,6 +556,8 @@ def _parquet_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
         readers = {name: _numeric for name in SIGNALS}
         if _is_temporal(schema.field(mapping["time"]).type):
             readers["time"] = _Seconds()
+        elif str(schema.field(mapping["time"]).type) in ("float", "halffloat"):
+            readers["time"] = _ShortFloatTime(mapping["time"], path)
         groups = pf.num_row_groups
         pf.close()
         for group in range(groups):
