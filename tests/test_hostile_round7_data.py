@@ -316,8 +316,10 @@ def test_an_application_cut_across_two_export_files_is_one_application(tmp_path)
     assert [x["n_applications"] for x in proc.info()["files"]] == [2, 1]   # counted once, in its first file
     later = rows[cut:].copy()
     later[:, 0] -= later[0, 0]                    # the second file's clock starts again
-    apps = list(open_profiled(tmp_path / "link.toml", [a, _link(tmp_path / "c.csv", later)]).applications())
-    assert len(apps) == 4
+    apps = list(open_profiled(tmp_path / "link.toml", [a, _link(tmp_path / "c d.csv", later)]).applications())
+    assert len(apps) == 4 and apps[1].source == "a.csv Nr 2"
+    assert apps[2].source == ("c d.csv Nr 2 (the id that ends a.csv; its time does not run on from there: another "
+                              "application)")
 
 
 def test_parameters_csv_says_how_many_samples_each_block_mean_holds(tmp_path):

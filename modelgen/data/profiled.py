@@ -132,6 +132,7 @@ class ProfiledProcedure(Procedure):
             if pending is not None and pieces and _continues(pending, pieces[0]):
                 pieces[0] = _joined(pending, pieces[0])
             elif pending is not None:
+                pieces[:1] = [_not_joined(pending, piece) for piece in pieces[:1]]
                 app_id += 1
                 yield (app_id, *pending[:1], pending[1], *pending[3:])
             pending = None
@@ -300,6 +301,16 @@ def _continues(before: tuple, after: tuple) -> bool:
     t0, t1 = before[0]["time"], after[0]["time"]
     t0, t1 = t0[np.isfinite(t0)], t1[np.isfinite(t1)]
     return bool(t0.size and t1.size and t1[0] > t0[-1])
+
+
+def _not_joined(before: tuple, after: tuple) -> tuple:
+    """``after`` (the first application of a file), its source saying so where it has the
+    id of ``before`` (the last of the file before) but its time does not run on from it."""
+    if after[2] != before[2]:
+        return after
+    file = before[3][:len(before[3]) - len(before[2])]
+    note = f" (the id that ends {file}; its time does not run on from there: another application)"
+    return (*after[:3], after[3] + note, *after[4:])
 
 
 def _joined(before: tuple, after: tuple) -> tuple:
