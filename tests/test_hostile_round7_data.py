@@ -358,3 +358,20 @@ def test_a_float32_time_column_too_coarse_for_its_clock_is_named(tmp_path, capsy
     clock = pa.array((rows[:, 0] + 4.0e4).astype(np.float32))
     info = _info(capsys, _parquet(tmp_path / "c.parquet", rows, time=clock))
     assert [a["status"] for a in info["applications"]] == ["ok"] * 3
+
+
+@pytest.mark.slow
+def test_discovery_sees_the_block_means_the_fit_sees(tmp_path):
+    """`fit --discover --average-step S`: the discovery regression ignored the option (its
+    samples stayed 10 ms block means whatever was asked); its selection now works on the
+    same block means as the fit, so another step gives other coefficients."""
+    path = _csv(tmp_path / "k.csv", _procedure(n_app=2, rate=1000.0, seconds=2.0)[0])
+    tables = []
+    for step in ("0.01", "0.05"):
+        out = tmp_path / f"fit{step}"
+        assert main(["fit", "--data", str(path), "--out", str(out), "--discover", "--average-step", step, "-q",
+                     "--jobs", "1"]) == 0
+        tables.append((out / "discovery.csv").read_text())
+    default = tmp_path / "default"
+    assert main(["fit", "--data", str(path), "--out", str(default), "--discover", "-q", "--jobs", "1"]) == 0
+    assert (default / "discovery.csv").read_text() == tables[0] != tables[1]

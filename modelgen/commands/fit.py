@@ -195,11 +195,11 @@ def _fit(source, column_map, reading, model_obj, jobs, options, discover, discov
 
 def _discover(procedure, law, degree, settings, fit_options, executor, progress=None):
     """Discovery with the fit's TVR weights where given (else the coefficient at the
-    discovery default, DISCOVERY_ALPHA_MU)."""
+    discovery default, DISCOVERY_ALPHA_MU) and its --average-step."""
     from ..identify.discovery import DISCOVERY_ALPHA_MU, discover_procedure
 
     options = {"alpha_mu": DISCOVERY_ALPHA_MU}
-    options.update({k: v for k, v in fit_options.items() if k in ("alpha_mu", "alpha_T")})
+    options.update({k: v for k, v in fit_options.items() if k in ("alpha_mu", "alpha_T", "average_step")})
     return discover_procedure(procedure, law, degree=degree, options=options, settings=settings, executor=executor,
                               progress=progress)
 

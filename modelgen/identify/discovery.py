@@ -364,7 +364,7 @@ def scan_application(app, setup: DiscoverySetup, options=None, settings=None, si
     failed = _not_scannable(app, prepared)
     if failed is not None:
         return failed, {}
-    values, derivs, rows = _regression_signals(setup, signals or Signals(app), options)
+    values, derivs, rows = _regression_signals(setup, signals or Signals(app, options.average_step), options)
     lib = setup.library
     result = Discovery(int(app.id), "ok", n_candidates=lib.rates[0].size, expected=setup.expected)
     if np.count_nonzero(rows) < max(20, 4 * settings.n_blocks):
