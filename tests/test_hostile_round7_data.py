@@ -375,3 +375,19 @@ def test_discovery_sees_the_block_means_the_fit_sees(tmp_path):
     default = tmp_path / "default"
     assert main(["fit", "--data", str(path), "--out", str(default), "--discover", "-q", "--jobs", "1"]) == 0
     assert (default / "discovery.csv").read_text() == tables[0] != tables[1]
+
+
+def test_header_names_in_another_unicode_form_are_found_or_named(tmp_path, capsys):
+    """A header `Temperatür` written decomposed (a + combining diaeresis) was 'missing'
+    under --columns temperature=Temperatür typed composed, and the hint proposed the same
+    text; a COF column headed `µ` (micro sign) was 'missing column mu' without a hint."""
+    import unicodedata
+
+    rows, means = _procedure()
+    header = HEADER.replace("temperature", unicodedata.normalize("NFD", "Temperatür"))
+    path = _csv(tmp_path / "d.csv", rows, header=header)
+    assert main(["data", "info", "--json", str(path), "--columns", "temperature=Temperatür"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert [a["status"] for a in info["applications"]] == ["ok"] * 3
+    err = _one_line(capsys, ["data", "info", _csv(tmp_path / "m.csv", rows, header=HEADER.replace(",mu,", ",\u00b5,"))])
+    assert "--columns mu=\u00b5" in err

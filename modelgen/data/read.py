@@ -311,7 +311,8 @@ def _missing(mapping: dict[str, str], present: list[str], path: Path) -> None:
             mapped = f" (mapped to {name})" if col != name else ""
             shown = ", ".join(present[:12]) + (" ..." if len(present) > 12 else "")
             near = _near_column(col, present)
-            hint = f" ('{near}' differs only in case, spaces or a unit: --columns {name}={near})" if near else ""
+            hint = (f" ('{near}' differs only in case, spaces, a unit or its Unicode form: --columns {name}={near})"
+                    if near else "")
             hint = hint or _whitespace_hint(present)
             raise DataFileError(f"missing column {col!r}{mapped}; columns present: {shown}{hint}",
                                 source=str(path))
@@ -329,10 +330,15 @@ def _whitespace_hint(present: list[str]) -> str:
 
 
 def _near_column(column: str, present: list[str]) -> str | None:
-    """The one present column that is ``column`` but for case, spaces, underscores and a
-    bracketed unit (``TIME``, ``Normal Force``, ``time [s]``); None if none or several."""
+    """The one present column that is ``column`` but for case, spaces, underscores, a
+    bracketed unit, Unicode compatibility forms and the letter μ for ``mu`` (``TIME``,
+    ``Normal Force``, ``time [s]``, ``µ`` written with the micro sign, ``Temperatur`` with a
+    decomposed umlaut); None if none or several."""
+    import unicodedata
+
     def key(name: str) -> str:
-        return re.sub(r"[\s_\-]+", "", re.sub(r"\s*[\[(].*?[\])]\s*$", "", name)).lower()
+        name = unicodedata.normalize("NFKC", name).casefold().replace("μ", "mu")
+        return re.sub(r"[\s_\-]+", "", re.sub(r"\s*[\[(].*?[\])]\s*$", "", name))
 
     found = [p for p in present if key(p) == key(column)]
     return found[0] if len(found) == 1 else None
@@ -817,10 +823,17 @@ def _padded_names(mapping: dict[str, str], header: list[str]) -> dict[str, str]:
     (``time, application, mu``: a ``", "`` separator, as numpy's savetxt and many loggers
     write it) taken by its name in the file; a name the header holds as given, or that
     several padded names match, stays as it is (and is named as missing if absent)."""
+    import unicodedata
+
+    def nfc(text: str) -> str:
+        return unicodedata.normalize("NFC", text.strip())
+
     out = dict(mapping)
     for name, column in mapping.items():
         if column not in header:
-            padded = [h for h in header if h.strip() == column.strip()]
+            # the same text but for the spaces around it or its Unicode composition (an umlaut
+            # as one character or as a letter and a combining mark: the same name on screen)
+            padded = [h for h in header if nfc(h) == nfc(column)]
             if len(padded) == 1:
                 out[name] = padded[0]
     return out
