@@ -391,3 +391,19 @@ def test_header_names_in_another_unicode_form_are_found_or_named(tmp_path, capsy
     assert [a["status"] for a in info["applications"]] == ["ok"] * 3
     err = _one_line(capsys, ["data", "info", _csv(tmp_path / "m.csv", rows, header=HEADER.replace(",mu,", ",\u00b5,"))])
     assert "--columns mu=\u00b5" in err
+
+
+def test_the_reader_totals_count_what_was_analysed(tmp_path, capsys):
+    """`data info` said '4,000 analysed in 5 ok applications' and, two lines below,
+    '4,800 analysed' and 'NaN/inf 130' with 30 bridged: the failed application's loaded
+    phase and its 100 NaN counted as analysed. The totals are now the ok applications'."""
+    rows, _ = _procedure()
+    i = int(np.flatnonzero(rows[:, 1] == 2)[100])
+    rows[i:i + 100, 3] = np.nan                     # 1 s without temperature: application 2 fails
+    j = int(np.flatnonzero(rows[:, 1] == 3)[100])
+    rows[j:j + 10, 2] = np.nan                      # 0.1 s without COF: bridged
+    info = _info(capsys, _csv(tmp_path / "g.csv", rows))
+    prep = info["preparation"]
+    ok = [a for a in info["applications"] if a["status"] == "ok"]
+    assert len(ok) == 2 and prep["n_analysed"] == sum(a["n_analysed"] for a in ok) == 800
+    assert prep["n_nonfinite"] == prep["n_bridged"] == 10 and prep["n_rows"] == rows.shape[0]

@@ -1133,10 +1133,14 @@ class Procedure:
     def preparation(self) -> dict:
         """What the reader did over all applications: settings, totals, offsets, notes."""
         records = [a.decisions() for a in self.index if a.preparation is not None]
+        # the analysis counts are the usable applications' (a failed one is not analysed: its
+        # loaded phase and NaN counted beside the `ok` ones made "4,800 analysed" of 4,000)
+        ok = [a for a in self.index if a.preparation is not None and a.status == "ok"]
         return {
             "options": self.options.describe(),
-            **_preparation_totals(records),
-            **_applications_prepared(self.index, records),
+            **_preparation_totals([a.decisions() for a in ok]),
+            "n_rows": int(sum(r["n_rows"] for r in records)),
+            **_applications_prepared(ok, [a.decisions() for a in ok]),
             "force_offset_n": _estimated_offsets([r["force_offset_n"] for r in records]),
             "force_offset_policy": self.options.force_offset,
             "force_offset_applied": _applied_offsets(records),
