@@ -407,3 +407,15 @@ def test_the_reader_totals_count_what_was_analysed(tmp_path, capsys):
     ok = [a for a in info["applications"] if a["status"] == "ok"]
     assert len(ok) == 2 and prep["n_analysed"] == sum(a["n_analysed"] for a in ok) == 800
     assert prep["n_nonfinite"] == prep["n_bridged"] == 10 and prep["n_rows"] == rows.shape[0]
+
+
+@pytest.mark.parametrize("argv", [["fit", "--data", "", "--out", "OUT"], ["run", "--data", " ", "--out", "OUT"],
+                                  ["data", "info", ""], ["data", "info", "P", "--plot", ""]])
+def test_an_empty_data_path_is_one_line_not_the_built_in_procedure(tmp_path, capsys, argv):
+    """`fit --data ''` (an unset shell variable) fitted the built-in synthetic procedure,
+    461 applications, exit 0, as if no --data had been given; `data info ''` read the current
+    folder; `--plot ''` was ignored. Each is now one line naming the option."""
+    path = _csv(tmp_path / "p.csv", _procedure(n_app=1)[0])
+    argv = [str(path) if a == "P" else str(tmp_path / "out") if a == "OUT" else a for a in argv]
+    err = _one_line(capsys, argv)
+    assert "empty file name" in err and not (tmp_path / "out").exists()

@@ -152,6 +152,10 @@ def info(files, profile, columns, contact, max_gap, force_offset, plot_out, as_j
     from .reading import open_data
 
     options = read_options(contact, max_gap, force_offset)
+    if plot_out is not None and not str(plot_out).strip():
+        from ..errors import UserError
+
+        raise UserError("--plot: empty file name; give the figure's file name (.png), or leave the option out")
     if plot_out:
         from ..data.plot import check_plot_target
 

@@ -44,6 +44,17 @@ def refuse_empty(profile, columns) -> None:
         raise UserError("--columns: empty mapping; give NAME=COLUMN pairs, e.g. mu=COF, or leave the option out")
 
 
+def refuse_empty_files(files, option: str) -> None:
+    """An empty measurement path (``--data ''``, ``data info ''``: an unset shell variable)
+    is one line: ``fit --data ''`` fitted the built-in synthetic procedure without a word,
+    as if no data had been given, and ``data info ''`` read the current folder."""
+    from ..errors import UserError
+
+    if any(not str(f).strip() for f in files or ()):
+        raise UserError(f"{option}: empty file name; give a measurement file, folder or pattern"
+                        + (", or leave the option out for the built-in procedure" if option == "--data" else ""))
+
+
 def open_data(files, profile, columns, options: ReadOptions):
     """The procedure of ``files`` (one or more paths, folders, glob patterns): through the
     reading ``profile`` when given, else one plain measurement file with the ``--columns``
@@ -53,6 +64,7 @@ def open_data(files, profile, columns, options: ReadOptions):
     refuse_empty(profile, columns)
 
     files = [files] if isinstance(files, str) else list(files or ())
+    refuse_empty_files(files, "FILES")
     if profile:
         if columns:
             raise UserError("--columns and --profile: give the column mapping in the profile only")
@@ -74,6 +86,7 @@ def data_source(data, profile, columns, options: ReadOptions):
 
     refuse_empty(profile, columns)
     data = list(data or ())
+    refuse_empty_files(data, "--data")
     if profile and not data:
         raise UserError("--profile needs the exports to read: --data FILE|FOLDER|PATTERN")
     if not profile and len(data) <= 1:
