@@ -629,8 +629,8 @@ def _check_units(path: Path, header: list[str], units: list[str], mapping: dict[
         if key not in {u.replace(" ", "") for u in CSV_UNITS[name]} and not _same_unit(unit, name):
             raise DataFileError(f"column {column!r} is in {unit!r} by the units row (line 2); the reader expects "
                                 f"{_UNIT_SHOWN[name]}: convert the column, or read the file through a reading "
-                                f"profile, which converts units (docs/data.md); without the units row the column "
-                                f"would be read in {_UNIT_SHOWN[name]} as it stands", source=str(path))
+                                f"profile, which converts units (docs/data.md); removing the units row would not "
+                                f"convert it (its values would be read as {_UNIT_SHOWN[name]})", source=str(path))
 
 
 def _same_unit(unit: str, name: str) -> bool:
