@@ -419,3 +419,29 @@ def test_an_empty_data_path_is_one_line_not_the_built_in_procedure(tmp_path, cap
     argv = [str(path) if a == "P" else str(tmp_path / "out") if a == "OUT" else a for a in argv]
     err = _one_line(capsys, argv)
     assert "empty file name" in err and not (tmp_path / "out").exists()
+
+
+def test_iso_stamps_with_a_decimal_comma_are_read_as_their_seconds(tmp_path, capsys):
+    """ISO 8601 allows a comma before the fraction of a second, and a German export writes
+    `2024-05-01T10:00:00,25;…`: refused as 'not numeric' with advice about decimal points."""
+    import datetime
+
+    rows, means = _procedure()
+    t0 = datetime.datetime(2024, 5, 1, 10, 0, 0)
+    lines = [HEADER.replace(",", ";")]
+    for r in rows:
+        stamp = (t0 + datetime.timedelta(seconds=round(float(r[0]), 2))).strftime("%Y-%m-%dT%H:%M:%S,%f")[:-4]
+        lines.append(";".join([stamp, str(int(r[1]))] + [f"{x:.9g}".replace(".", ",") for x in r[2:]]))
+    path = tmp_path / "iso.csv"
+    path.write_text("\n".join(lines) + "\n")
+    from modelgen.data import open_procedure
+
+    apps = list(open_procedure(path).applications())
+    assert [a.status for a in apps] == ["ok"] * 3
+    assert [float(np.mean(a.mu)) for a in apps] == pytest.approx(means, abs=1e-8)
+    assert apps[0].time[0] == pytest.approx(round(float(rows[rows[:, 4] > 10][0, 0]), 2), abs=1e-9)
+    assert [a.rate_hz for a in apps] == pytest.approx([100.0] * 3)
+    lines[500] = "x" + lines[500]
+    path.write_text("\n".join(lines) + "\n")
+    err = _one_line(capsys, ["data", "info", path])
+    assert "ISO 8601 time stamps with a decimal comma" in err and "'x2024" in err

@@ -740,7 +740,10 @@ def _csv_text_error(path: Path, layout: tuple, cols: list[str], exc: Exception) 
 
 #: an ISO 8601 date and time (``2024-05-01 10:00:01.5``, ``2024-05-01T10:00:01Z``,
 #: ``…+02:00``): a CSV time column written so is read as time stamps (``ISO_ZONE``: its zone)
-ISO_STAMP = re.compile(r"^\s*\"?\d{4}-\d{2}-\d{2}[T ]\d{2}:\d{2}(:\d{2}(\.\d+)?)?(Z|[+-]\d{2}:?\d{2})?\"?\s*$")
+ISO_STAMP = re.compile(r"^\s*\"?\d{4}-\d{2}-\d{2}[T ]\d{2}:\d{2}(:\d{2}([.,]\d+)?)?(Z|[+-]\d{2}:?\d{2})?\"?\s*$")
+#: an ISO 8601 stamp whose fraction of a second follows a comma (``10:00:01,5``: ISO 8601
+#: allows both marks, and a German or French locale writes the comma)
+_COMMA_FRACTION = re.compile(r"\d{2}:\d{2}:\d{2},\d")
 ISO_ZONE = re.compile(r"(Z|[+-]\d{2}:?\d{2})\"?\s*$")
 
 
@@ -759,6 +762,39 @@ def _stamp_type(lines: list[str], layout: tuple, column: str):
     if not ISO_STAMP.match(value):
         return None
     return pa.timestamp("ns", tz="UTC") if ISO_ZONE.search(value.strip()) else pa.timestamp("ns")
+
+
+def _comma_fraction(lines: list[str], layout: tuple, column: str) -> bool:
+    """Whether the first data value of the CSV time column (an ISO 8601 stamp,
+    :func:`_stamp_type`) gives its fraction of a second after a comma."""
+    delimiter, _, units = layout
+    header = [f.strip().strip('"') for f in lines[0].split(delimiter)]
+    data = [line for line in lines[1:] if line.strip()][1 if units is not None else 0:]
+    fields = data[0].split(delimiter)
+    k = header.index(column)
+    return k < len(fields) and bool(_COMMA_FRACTION.search(fields[k]))
+
+
+class _CommaStamps:
+    """A CSV time column of ISO 8601 stamps with a decimal comma (``10:00:01,5``) as float64
+    seconds since the file's first stamp: the comma read as the decimal mark, then as
+    :class:`_Seconds`. A value that is not such a stamp is one line naming the column."""
+
+    def __init__(self, stamp_type, column: str, path: Path):
+        self.type, self.column, self.path = stamp_type, column, path
+        self.seconds = _Seconds()
+
+    def __call__(self, column) -> np.ndarray:
+        import pyarrow as pa
+        import pyarrow.compute as pc
+
+        try:
+            stamps = pc.cast(pc.replace_substring(pc.utf8_trim(column, " \""), ",", "."), self.type)
+        except pa.ArrowInvalid as exc:
+            raise DataFileError(f"column {self.column!r} holds ISO 8601 time stamps with a decimal comma (as its "
+                                f"first data line), but a later value is not one, or names a zone where the first "
+                                f"does not ({_brief(exc)})", source=str(self.path)) from None
+        return self.seconds(stamps)
 
 
 def _without_empty_rows(batch):
@@ -839,6 +875,26 @@ def _padded_names(mapping: dict[str, str], header: list[str]) -> dict[str, str]:
     return out
 
 
+def _csv_columns(lines: list[str], layout: tuple, mapping: dict[str, str], path: Path):
+    """``(Arrow types, readers, stamp type or None)`` of the columns the study reads from a
+    CSV file: numbers, the id as text (read exactly by :func:`_ids`), and the time as
+    seconds, ISO 8601 stamps (:class:`_Seconds`) or stamps with a decimal comma
+    (:class:`_CommaStamps`)."""
+    import pyarrow as pa
+
+    types = {mapping[n]: pa.float64() for n in COLUMNS}
+    types[mapping["application"]] = pa.string()
+    stamps = _stamp_type(lines, layout, mapping["time"])
+    readers = {name: _numeric for name in SIGNALS}
+    if stamps is not None and _comma_fraction(lines, layout, mapping["time"]):
+        types[mapping["time"]] = pa.string()
+        readers["time"] = _CommaStamps(stamps, mapping["time"], path)
+    elif stamps is not None:
+        types[mapping["time"]] = stamps
+        readers["time"] = _Seconds()
+    return types, readers, stamps
+
+
 def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
     import pyarrow as pa
 
@@ -856,13 +912,7 @@ def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
     if layout[2] is not None:
         _check_units(path, header, layout[2], mapping)
     cols = [mapping[n] for n in COLUMNS]
-    types = {c: pa.float64() for c in cols}
-    types[mapping["application"]] = pa.string()
-    stamps = _stamp_type(lines, layout, mapping["time"])
-    readers = {name: _numeric for name in SIGNALS}
-    if stamps is not None:
-        types[mapping["time"]] = stamps
-        readers["time"] = _Seconds()
+    types, readers, stamps = _csv_columns(lines, layout, mapping, path)
     n_rows = 0
     try:
         reader = _csv_reader(path, layout, cols, types)
