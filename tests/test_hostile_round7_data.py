@@ -207,6 +207,20 @@ def test_a_cof_clipped_at_the_end_of_its_range_fails_naming_channel_and_row(tmp_
     assert info["mean_mu"]["max"] == pytest.approx(means[1], abs=1e-6)
 
 
+def test_a_cof_frozen_at_its_last_value_fails_naming_channel_and_row(tmp_path, capsys):
+    """A logger that repeats the last COF for 0.5 s (a dropout written as a hold) was read as
+    measured; now failed as frozen, naming value and row. A constant channel (a temperature
+    written as 100 throughout) is not judged."""
+    rows, _ = _procedure()
+    i = int(np.flatnonzero(rows[:, 1] == 2)[200])
+    rows[i:i + 50, 2] = rows[i - 1, 2]
+    rows[:, 3] = np.where(rows[:, 1] == 3, 100.0, rows[:, 3])
+    info = _info(capsys, _csv(tmp_path / "f.csv", rows))
+    apps = info["applications"]
+    assert [a["status"] for a in apps] == ["ok", "failed", "ok"], [a["reason"] for a in apps]
+    assert apps[1]["reason"].startswith(f"mu frozen: held at {rows[i - 1, 2]:.6g} for 51 consecutive samples from row")
+
+
 def test_quantised_or_set_point_channels_are_not_called_saturated(tmp_path, capsys):
     """What holds a value on purpose is not clipping: a COF written to 0.01 (every level held
     for a while), a temperature at 1 °C resolution that levels off, and a normal force and

@@ -332,37 +332,51 @@ SATURATION_REPEATS = 0.2
 
 
 def _saturated(prep: Preparation, analysed: dict, rows) -> list[str]:
-    """The problem of a measured channel held exactly at its maximum or minimum for
-    :data:`SATURATION_RUN` or more consecutive samples while its other samples vary from one
-    to the next: a sensor at the end of its range, or a value clipped by the export. Read
-    as data, the flat top entered every fit and mean as the measured value (a COF clipped at
-    0.40 gave a mean of 0.413 for 0.428). The application fails naming the channel and row."""
+    """The problem of a measured channel held exactly at one value for :data:`SATURATION_RUN`
+    or more consecutive samples while its other samples vary from one to the next: at its
+    maximum or minimum a sensor at the end of its range or a value clipped by the export
+    (*saturated*), elsewhere a logger repeating its last value (*frozen*). Read as data, the
+    flat stretch entered every fit and mean as measured (a COF clipped at 0.40 gave a mean of
+    0.413 for 0.428). The application fails naming the channel, the value and the row."""
     problems = []
     for name in SATURATION_CHANNELS:
-        if name in prep.absent:
+        held = None if name in prep.absent else _held_run(analysed[name])
+        if held is None:
             continue
-        values = analysed[name]
-        finite = np.isfinite(values)
-        if np.count_nonzero(finite) < 2 * SATURATION_RUN:
-            continue
-        lo, hi = float(np.min(values[finite])), float(np.max(values[finite]))
-        if not lo < hi:
-            continue
-        for label, extreme in (("maximum", hi), ("minimum", lo)):
-            at = values == extreme
-            starts, ends = _runs(at)
-            k = int(np.argmax(ends - starts))
-            run = int(ends[k] - starts[k])
-            others = finite & ~at
-            pairs = others[1:] & others[:-1]
-            repeats = np.count_nonzero(pairs & (values[1:] == values[:-1])) / max(np.count_nonzero(pairs), 1)
-            if run >= SATURATION_RUN and repeats <= SATURATION_REPEATS:
-                problems.append(f"{name} saturated: held at its {label} {extreme:.6g} for {run} consecutive samples "
-                                f"from {where(rows, analysed['time'], int(starts[k]))} ({int(at.sum())} sample(s) "
-                                "at that value, the channel's other samples vary from one to the next): a sensor "
-                                "at the end of its range or a value clipped by the export, not a measurement")
-                break
+        start, run, value, total, kind = held
+        problems.append(f"{name} {kind} {value:.6g} for {run} consecutive samples from "
+                        f"{where(rows, analysed['time'], start)} ({total} sample(s) at that value, the channel's "
+                        "other samples vary from one to the next): "
+                        + ("a sensor at the end of its range or a value clipped by the export"
+                           if kind.startswith("saturated") else "a logger repeating its last value")
+                        + ", not a measurement")
     return problems
+
+
+def _held_run(values: np.ndarray):
+    """``(first index, length, value, samples at the value, kind)`` of the longest run of one
+    value in ``values`` when it is a held value (:func:`_saturated`), else None."""
+    finite = np.isfinite(values)
+    if np.count_nonzero(finite) < 2 * SATURATION_RUN:
+        return None
+    same = finite[1:] & finite[:-1] & (values[1:] == values[:-1])
+    if not same.any():
+        return None
+    starts, ends = _runs(same)
+    k = int(np.argmax(ends - starts))
+    start, run = int(starts[k]), int(ends[k] - starts[k]) + 1
+    value = float(values[start])
+    at = values == value
+    others = finite & ~at
+    pairs = others[1:] & others[:-1]
+    repeats = np.count_nonzero(pairs & same) / max(np.count_nonzero(pairs), 1)
+    # too few other samples to say that they vary (a constant channel, a set-point): not judged
+    if run < SATURATION_RUN or np.count_nonzero(pairs) < SATURATION_RUN or repeats > SATURATION_REPEATS:
+        return None
+    lo, hi = float(np.min(values[finite])), float(np.max(values[finite]))
+    kind = ("saturated: held at its maximum" if value == hi else "saturated: held at its minimum" if value == lo
+            else "frozen: held at")
+    return start, run, value, int(at.sum()), kind
 
 
 def _zero_coefficient(prep: Preparation, analysed: dict) -> list[str]:
