@@ -459,3 +459,29 @@ def test_iso_stamps_with_a_decimal_comma_are_read_as_their_seconds(tmp_path, cap
     path.write_text("\n".join(lines) + "\n")
     err = _one_line(capsys, ["data", "info", path])
     assert "ISO 8601 time stamps with a decimal comma" in err and "'x2024" in err
+
+
+def test_parquet_text_columns_are_read_as_a_csv_would_be(tmp_path, capsys):
+    """pandas writes a column it read as text (an object column: numbers with spaces, ISO
+    stamps not parsed) as Parquet strings: refused as 'not numeric (type string)' or 'row 1
+    holds 2024-05-01 10:00:00' where the same values in CSV are read. Text that is not a
+    number still names its row."""
+    import datetime
+
+    import pyarrow as pa
+
+    rows, means = _procedure()
+    t0 = datetime.datetime(2024, 5, 1, 10)
+    stamps = pa.array([(t0 + datetime.timedelta(seconds=round(float(t), 2))).isoformat(sep=" ") for t in rows[:, 0]])
+    mu = [f" {x:.9g}" for x in rows[:, 2]]
+    mu[5] = ""                                             # an empty field: a missing value (unloaded row)
+    path = _parquet(tmp_path / "t.parquet", rows, time=stamps, mu=pa.array(mu))
+    from modelgen.data import open_procedure
+
+    apps = list(open_procedure(path).applications())
+    assert [a.status for a in apps] == ["ok"] * 3
+    assert [float(np.mean(a.mu)) for a in apps] == pytest.approx(means, abs=1e-8)
+    assert [a.rate_hz for a in apps] == pytest.approx([100.0] * 3)
+    mu[700] = "0.4o"
+    err = _one_line(capsys, ["data", "info", _parquet(tmp_path / "b.parquet", rows, mu=pa.array(mu))])
+    assert "column 'mu' is not numeric: row 701 holds '0.4o'" in err

@@ -521,6 +521,32 @@ class _ShortFloatTime:
         return values.astype(np.float64)
 
 
+def _text_stamp_type(pf, col: str):
+    """The Arrow timestamp type of a Parquet text column whose first value is an ISO 8601
+    date and time (UTC when it names a zone), else None."""
+    import pyarrow as pa
+
+    for batch in pf.iter_batches(batch_size=BATCH_ROWS, columns=[col]):
+        values = batch.column(0).drop_null()
+        if len(values):
+            first = str(values[0].as_py())
+            if not ISO_STAMP.match(first):
+                return None
+            return pa.timestamp("ns", tz="UTC") if ISO_ZONE.search(first.strip()) else pa.timestamp("ns")
+    return None
+
+
+def _text_numbers(column) -> np.ndarray:
+    """A text column of numbers (checked by :func:`_first_text`) as float64; an empty field
+    is a missing value, as in CSV."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    trimmed = pc.utf8_trim_whitespace(column.cast(pa.string()))
+    trimmed = pc.if_else(pc.equal(trimmed, ""), pa.scalar(None, pa.string()), trimmed)
+    return _numeric(pc.cast(trimmed, pa.float64()))
+
+
 def _check_parquet_types(pf, mapping: dict[str, str], path: Path) -> None:
     import pyarrow as pa
 
@@ -536,12 +562,38 @@ def _check_parquet_types(pf, mapping: dict[str, str], path: Path) -> None:
         text = pa.types.is_string(typ) or pa.types.is_large_string(typ)
         if name == "application" and text:
             continue        # integer text ids (a column pandas kept as str), read exactly as in CSV (_ids)
+        if text and name == "time" and _text_stamp_type(pf, col) is not None:
+            continue        # ISO 8601 stamps as text (a CSV read by pandas without parse_dates), as in CSV
         if text:
             row0 = 0
             for batch in pf.iter_batches(batch_size=BATCH_ROWS, columns=[col]):
                 _first_text(batch.column(0), path, col, row0)
                 row0 += batch.num_rows
+            continue        # numbers as text (an object column pandas wrote as strings): read as in CSV
         raise DataFileError(f"column {col!r} is not numeric (type {typ})", source=str(path))
+
+
+def _parquet_readers(pf, schema, mapping: dict[str, str], path: Path) -> dict:
+    """signal -> the function that turns one Parquet batch column into float64 (n,):
+    numbers as they are, text as numbers (:func:`_text_numbers`), time stamps (or ISO 8601
+    text) as seconds since the first, a float32 time checked for its resolution."""
+    import pyarrow as pa
+
+    readers = {}
+    for name in SIGNALS:
+        typ = schema.field(mapping[name]).type
+        if pa.types.is_dictionary(typ):
+            typ = typ.value_type
+        text = pa.types.is_string(typ) or pa.types.is_large_string(typ)
+        readers[name] = _text_numbers if text else _numeric
+    time = schema.field(mapping["time"]).type
+    if _is_temporal(time):
+        readers["time"] = _Seconds()
+    elif str(time) in ("float", "halffloat"):
+        readers["time"] = _ShortFloatTime(mapping["time"], path)
+    elif readers["time"] is _text_numbers and _text_stamp_type(pf, mapping["time"]) is not None:
+        readers["time"] = _CommaStamps(_text_stamp_type(pf, mapping["time"]), mapping["time"], path)
+    return readers
 
 
 def _parquet_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
@@ -559,11 +611,7 @@ def _parquet_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
         if pf.metadata.num_rows == 0:
             raise DataFileError("no data rows", source=str(path))
         cols = [mapping[n] for n in COLUMNS]
-        readers = {name: _numeric for name in SIGNALS}
-        if _is_temporal(schema.field(mapping["time"]).type):
-            readers["time"] = _Seconds()
-        elif str(schema.field(mapping["time"]).type) in ("float", "halffloat"):
-            readers["time"] = _ShortFloatTime(mapping["time"], path)
+        readers = _parquet_readers(pf, schema, mapping, path)
         groups = pf.num_row_groups
         pf.close()
         for group in range(groups):
