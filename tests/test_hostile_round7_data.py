@@ -485,3 +485,24 @@ def test_parquet_text_columns_are_read_as_a_csv_would_be(tmp_path, capsys):
     mu[700] = "0.4o"
     err = _one_line(capsys, ["data", "info", _parquet(tmp_path / "b.parquet", rows, mu=pa.array(mu))])
     assert "column 'mu' is not numeric: row 701 holds '0.4o'" in err
+
+
+def test_a_profiled_export_with_iso_stamps_and_a_decimal_comma_is_read(tmp_path):
+    import datetime
+
+    from modelgen.data import open_profiled
+
+    rows, means = _procedure()
+    t0 = datetime.datetime(2024, 5, 1, 10)
+    lines = ["Messung: 7", "", "Zeit;Nr;Reibwert;Temp;Fn;v"]
+    for r in rows:
+        stamp = (t0 + datetime.timedelta(seconds=round(float(r[0]), 2))).strftime("%Y-%m-%d %H:%M:%S,%f")[:-4]
+        lines.append(";".join([stamp, str(int(r[1]))] + [f"{x:.9g}".replace(".", ",") for x in r[2:]]))
+    (tmp_path / "x.csv").write_text("\n".join(lines) + "\n")
+    (tmp_path / "p.toml").write_text('[file]\nseparator = ";"\ndecimal = ","\n[applications]\nsplit = "column"\n'
+                                     'column = "Nr"\n[columns]\ntime = { column = "Zeit" }\n'
+                                     'mu = { column = "Reibwert" }\ntemperature = { column = "Temp" }\n'
+                                     'normal_force = { column = "Fn" }\nvelocity = { column = "v" }\n')
+    apps = list(open_profiled(tmp_path / "p.toml", tmp_path / "x.csv").applications())
+    assert [a.status for a in apps] == ["ok"] * 3 and [a.rate_hz for a in apps] == pytest.approx([100.0] * 3)
+    assert [float(np.mean(a.mu)) for a in apps] == pytest.approx(means, abs=1e-8)

@@ -132,7 +132,8 @@ def _stamp_values(rows: list[list[str]], index: int, name: str, lines: list[int]
         if t and not (ISO_STAMP.match(t) and bool(ISO_ZONE.search(t)) == zoned):
             raise DataFileError(f"column {name!r} holds ISO 8601 time stamps (as its first row), but line {lines[k]} "
                                 f"holds {t[:40]!r}", source=str(path))
-    values = pa.array([t or None for t in texts], type=pa.string())
+    # a comma before the fraction of a second is ISO 8601's other decimal mark (10:00:01,5)
+    values = pa.array([t.replace(",", ".") or None for t in texts], type=pa.string())
     try:
         ticks = values.cast(pa.timestamp("ns", tz="UTC") if zoned else pa.timestamp("ns")).cast(pa.int64())
     except pa.ArrowInvalid as exc:
