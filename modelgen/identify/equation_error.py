@@ -47,7 +47,7 @@ from .covariance import sandwich
 from .gauss_newton import correlation_time
 from .noise import equation_error_meat, library_slopes, regressor_noise_bias
 
-__all__ = ["EquationError", "ShiftedRefit", "BatchRefit"]
+__all__ = ["EquationError", "ShiftedRefit", "BatchRefit", "remaining_smoothing_error"]
 
 
 @dataclass
@@ -338,9 +338,27 @@ SETTLE_SMOOTHING_BIAS = 1.0
 PROPAGATE_SMOOTHING_BIAS = 0.02
 
 #: largest remaining error of the smoothing correction (standard errors, estimated from its
-#: two steps, :meth:`EquationError._settle_smoothing`) the fit accepts: a bias of 0.5 standard
+#: two steps, :func:`remaining_smoothing_error`) the fit accepts: a bias of 0.5 standard
 #: errors leaves a 95 % interval covering 92 %. The stops' second steps leave 0.002-0.05
 MAX_SMOOTHING_RESIDUAL = 0.5
+
+
+def remaining_smoothing_error(step: np.ndarray, change: np.ndarray) -> np.ndarray:
+    """What the smoothing correction leaves of a parameter's bias after its second step
+    (standard errors), from its two steps read as a fixed-point iteration: the first moved
+    the parameter by ``step``, the second by ``change``, so each step shrinks the last by
+    ``c = change / |step|`` and the steps not taken sum to ``change c / (1 - c) = change² /
+    (|step| - change)``; ``change`` where the iteration does not contract (``c >= 1``).
+
+    The whole tail, not its first term (``change²/|step|``, the estimate before): on the
+    stops of the Ostermeyer law the iteration contracts fast (c of a few per cent, the two
+    agree), but on a drag at constant speed, where ``epsilon`` and ``T0`` are told apart only
+    at the two force ramps, it contracts by about half per step, and the first term alone
+    called 0.16-0.46 standard errors left where 0.35-0.97 were; those fits were ``ok`` with
+    epsilon and T0 at median z -2.7 / +2.6 (``benchmarks/bench_ee_drags.py``)."""
+    step, change = np.abs(step), np.abs(change)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(change < step, change * change / (step - change), change)
 
 
 def _lag1(x: np.ndarray) -> float:
@@ -587,9 +605,9 @@ class EquationError(Estimator):
         evaluated on the biased fit, parameters ``p_first``). Returns the data, coefficients and
         parameters so corrected, ``(values, derivs, coefs, params)``, or None (not needed, or
         that law cannot be simulated). The remaining error of each parameter is estimated from
-        the two steps as a fixed-point iteration, ``change² /
-        |first step|`` (``change`` when it does not contract), and recorded in standard errors
-        as ``smoothing_residual_<p>``; :meth:`_bias_checks` rejects it above
+        the two steps as a fixed-point iteration (:func:`remaining_smoothing_error`: the sum of
+        the steps not taken), recorded in standard errors as ``smoothing_residual_<p>`` beside
+        the iteration's contraction per step, ``smoothing_contraction_<p>``; :meth:`_bias_checks` rejects it above
         :data:`MAX_SMOOTHING_RESIDUAL`."""
         from .smoothing_bias import corrected_data
 
@@ -607,10 +625,12 @@ class EquationError(Estimator):
         p_second = lib.to_parameters(second)
         with np.errstate(divide="ignore", invalid="ignore"):
             change = np.abs(p_coefs - p_second) / errors
-            residual = np.where(change < np.abs(step), change * change / np.abs(step), change)
+            contraction = change / np.abs(step)
+        residual = remaining_smoothing_error(step, change)
         self.smoothing_residual_ = np.where(np.isfinite(step), residual, 0.0)
-        for p, r in zip(lib.parameters, self.smoothing_residual_):
+        for p, r, c in zip(lib.parameters, self.smoothing_residual_, contraction):
             self.diagnostics_[f"smoothing_residual_{p}"] = float(r)
+            self.diagnostics_[f"smoothing_contraction_{p}"] = float(c)
         return out[0], out[1], second, p_second
 
     def _record_biases(self, raw_first, raw_smoothed, raw, errors, simulated):

@@ -568,6 +568,9 @@ def _weighted(progress, total: int, n_tasks: int):
     return advance
 
 
+#: equation error's smoothing correction per parameter (standard errors left after its second
+#: step, and that iteration's contraction per step): columns of ``parameters.csv`` where a fit has them
+SMOOTHING_COLUMNS = ("smoothing_residual_", "smoothing_contraction_")
 #: the diagnostics of the samples a fit left out because the law's output is not defined there
 UNDEFINED_COLUMNS = ("n_undefined", "undefined_s", "undefined", "n_at_rest")
 
@@ -576,7 +579,7 @@ def parameter_rows(fits: list[ApplicationFit]) -> list[dict]:
     """Flat table rows (one per application) for ``parameters.csv``."""
     bands = list(dict.fromkeys(k for f in fits for k in f.bands))
     rmse = list(dict.fromkeys(k for f in fits for k in f.diagnostics
-                              if k.startswith(("rmse_sim_", "r2_", "se_shared_", adequacy.PREFIX))))
+                              if k.startswith(("rmse_sim_", "r2_", "se_shared_", adequacy.PREFIX, *SMOOTHING_COLUMNS))))
     # samples left out where the law's output is not defined (a hold): columns when any fit has them
     rmse += [k for k in UNDEFINED_COLUMNS if any(k in f.diagnostics for f in fits)]
     rows = [_parameter_row(f, bands, rmse) for f in fits]
