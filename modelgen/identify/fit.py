@@ -144,7 +144,10 @@ def _bias_limited(est: Estimator, law: PreparedLaw, opts: FitOptions) -> bool:
     smooths nor differentiates, is then tried from that estimate and kept where it is ``ok``
     (:func:`_refined`). Measured on drags of a procedure the Ostermeyer law generated
     (``benchmarks/independent_truth.py``): equation error left 2 of 3 drags
-    non-identifiable, output error fits every one with calibrated standard errors. A
+    non-identifiable, output error fits every one with calibrated standard errors; with the
+    correction's remaining error read as the whole tail of its iteration
+    (:func:`.equation_error.remaining_smoothing_error`) the drags whose correction contracts
+    slowly come here too (7 and 10 more on seeds 0-2 and 10-12, ``bench_ee_drags.py``). A
     requested ``--strategy equation-error`` is kept as asked; a rejection for the
     regressors' noise (errors in variables) is not retried."""
     return (est.status_ == "non-identifiable" and bool(getattr(est, "unsettled_", ()))
