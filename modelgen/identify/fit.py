@@ -144,7 +144,10 @@ def _bias_limited(est: Estimator, law: PreparedLaw, opts: FitOptions) -> bool:
     smooths nor differentiates, is then tried from that estimate and kept where it is ``ok``
     (:func:`_refined`). Measured on drags of a procedure the Ostermeyer law generated
     (``benchmarks/independent_truth.py``): equation error left 2 of 3 drags
-    non-identifiable, output error fits every one with calibrated standard errors. A
+    non-identifiable, output error fits every one with calibrated standard errors; with the
+    correction's remaining error read as the whole tail of its iteration
+    (:func:`.equation_error.remaining_smoothing_error`) the drags whose correction contracts
+    slowly come here too (7 and 10 more on seeds 0-2 and 10-12, ``bench_ee_drags.py``). A
     requested ``--strategy equation-error`` is kept as asked; a rejection for the
     regressors' noise (errors in variables) is not retried."""
     return (est.status_ == "non-identifiable" and bool(getattr(est, "unsettled_", ()))
@@ -568,6 +571,9 @@ def _weighted(progress, total: int, n_tasks: int):
     return advance
 
 
+#: equation error's smoothing correction per parameter (standard errors left after its second
+#: step, and that iteration's contraction per step): columns of ``parameters.csv`` where a fit has them
+SMOOTHING_COLUMNS = ("smoothing_residual_", "smoothing_contraction_")
 #: the diagnostics of the samples a fit left out because the law's output is not defined there
 UNDEFINED_COLUMNS = ("n_undefined", "undefined_s", "undefined", "n_at_rest")
 
@@ -576,7 +582,7 @@ def parameter_rows(fits: list[ApplicationFit]) -> list[dict]:
     """Flat table rows (one per application) for ``parameters.csv``."""
     bands = list(dict.fromkeys(k for f in fits for k in f.bands))
     rmse = list(dict.fromkeys(k for f in fits for k in f.diagnostics
-                              if k.startswith(("rmse_sim_", "r2_", "se_shared_", adequacy.PREFIX))))
+                              if k.startswith(("rmse_sim_", "r2_", "se_shared_", adequacy.PREFIX, *SMOOTHING_COLUMNS))))
     # samples left out where the law's output is not defined (a hold): columns when any fit has them
     rmse += [k for k in UNDEFINED_COLUMNS if any(k in f.diagnostics for f in fits)]
     # samples per block mean where the data were averaged (--average-step): a column when any fit was
