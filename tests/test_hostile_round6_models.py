@@ -226,13 +226,16 @@ def test_a_set_whose_mass_is_not_positive_is_invalid_with_the_reason_not_a_verdi
 
 
 def test_a_free_body_or_a_spring_less_sliding_mass_is_refused_at_load_naming_the_coordinate(tmp_path, capsys):
-    """A rigid-body coordinate (no stiffness, no load: its steady position is not determined)
+    """A free body whose position the model depends on (no stiffness, no load, but the normal
+    force reads its position: the steady state is not determined; a free body the model does
+    not depend on is a rigid-body coordinate, tests/test_hostile_round7_models.py)
     and a sliding mass without a spring (the friction force accelerates it: no steady state)
     are refused at load in one line naming the coordinate's force; a zero mass names the mass,
     and a force divided by a parameter whose default is 0 names the force."""
     cases = {
         "free": ONE_DOF.replace("[contact]", '[coordinates.x3]\nunit = "m"\ndescription = "free body"\n'
-                                'mass = "m"\nforce = "-c*dot(x3)"\n\n[contact]'),
+                                'mass = "m"\nforce = "-c*dot(x3)"\n\n[contact]').replace(
+            'expression = "N", unit = "N"', 'expression = "N*(1 + x3)", unit = "N"'),
         "springless": ONE_DOF.replace("kx = { default = 20.0", "kx = { default = 0.0"),
         "massless": ONE_DOF.replace('mass = "m"', 'mass = "0"'),
         "divides by a zero default": ONE_DOF.replace("- F_r\"", "- F_r/q\"").replace(

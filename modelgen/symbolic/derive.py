@@ -484,10 +484,12 @@ class _Derivation:
         """The closed-form steady state (and its chain), or Newton's start without one."""
         to_eq, mad = self.to_eq, self.mad
         equation_keys = [self.where.of(u) for u in mad]
-        solution, chain, self.notes, extra, self.polynomial = _solve_equilibrium(
+        solution, chain, self.notes, extra, self.polynomial, gauges = _solve_equilibrium(
             self.equations, list(mad), self.defaults, self.conditions, to_eq, self.spec, self.coords,
-            _contact_coords(self.contact, self.coords, self.velocities), equation_keys)
+            _contact_coords(self.contact, self.coords, self.velocities), equation_keys, self.rigid)
         self.residual = sp.Matrix(self.equations).subs(to_eq)
+        for unknown, row in gauges:  # Newton's residual: the equation that fell away fixes the gauge
+            self.residual[row, 0] = to_eq[unknown]
         if solution is not None:
             self.chain = [(to_eq[u], _tidy(value.subs(to_eq))) for u, value in chain]
             equilibrium = {}
@@ -504,6 +506,35 @@ class _Derivation:
                                                               self.at_defaults, len(self.coords) + len(self.algebraic),
                                                               frictionless, self.fstates)
         self.validity = self.conditions + extra
+
+    def rigid(self, unknown, order) -> bool:
+        """Whether ``unknown``, which no steady-state equation fixes, is a **rigid-body
+        coordinate**: a coordinate along whose steady family (the unknowns eliminated so far
+        moving with it by constant amounts, no algebraic coordinate or law state moving)
+        nothing of the model changes — no force, residual, rate, contact quantity, mass,
+        coefficient or validity condition. Its steady position is then a choice (0) and its
+        mode has eigenvalue 0 (marginal, as an FE model's rigid-body mode); otherwise the
+        steady state is not determined and the model is refused."""
+        if unknown not in self.coords:
+            return False
+        family = {unknown: unknown}
+        for eliminated, value in reversed(order):
+            family[eliminated] = value.subs(family)
+        direction = {}
+        for symbol, value in family.items():
+            step = _tidy(sp.diff(value, unknown))
+            if step.free_symbols & set(self.mad):
+                return False  # the family is not a translation
+            if step != 0:
+                direction[symbol] = step
+        if set(direction) - set(self.coords):
+            return False
+        at_eq = {c: self.to_eq[c] for c in direction}
+        exprs = [*self.forces_a, *self.residuals_a, *self.rates_a, *self.contact.values(), *self.masses,
+                 self.coefficient]
+        shifted = [(e, direction) for e in exprs] + \
+                  [(cond, {at_eq[c]: n for c, n in direction.items()}) for _, cond in self.conditions]
+        return all(_tidy(sum(sp.diff(e, x) * n for x, n in d.items())) == 0 for e, d in shifted)
 
     # ------------------------------------------------------------------ linearisation
 
@@ -732,15 +763,19 @@ def _mad_matrices(masses, forces, residuals, rates, coords, velocities, algebrai
 # --------------------------------------------------------------------------- equilibrium
 
 
-def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, coords, avoid, keys):
+def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, coords, avoid, keys, rigid=None):
     """Closed-form steady state by eliminating linear unknowns, then one polynomial of degree <= 2.
 
-    Returns ``(solution, chain, notes, extra_validity)``: ``solution`` maps every unknown
-    to an expression in the parameters (None -> numeric fallback); ``chain`` is the same
-    solution as ordered steps ``(unknown, expr in params and earlier unknowns)``.
+    Returns ``(solution, chain, notes, extra_validity, polynomial, gauges)``: ``solution``
+    maps every unknown to an expression in the parameters (None -> numeric fallback);
+    ``chain`` is the same solution as ordered steps ``(unknown, expr in params and earlier
+    unknowns)``; ``gauges`` the rigid-body coordinates held at 0 (:func:`_eliminate_linear`).
     """
     notes: list[str] = []
-    order, remaining, pending = _eliminate_linear(equations, unknowns, avoid, keys, to_eq)
+    order, remaining, pending, gauges = _eliminate_linear(equations, unknowns, avoid, keys, to_eq, rigid)
+    notes += [f"{to_eq.get(u, u)} = 0: {u} is a rigid-body coordinate (the model does not depend on its "
+              "position, so its steady position is a choice; its mode has eigenvalue 0, marginal)"
+              for u, _ in gauges]
     roots: list = [None]
     owners: list = [None]
     if not remaining and not pending:
@@ -750,7 +785,7 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
         notes += [note] if note else []
     if not roots:
         notes.append("no closed form: the steady state is found by Newton iteration on the residual")
-        return None, None, notes, [], None
+        return None, None, notes, [], None, gauges
 
     solutions, chains = [], []
     for root in roots:
@@ -769,37 +804,62 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
     if roots[index] is not None:
         u = roots[index][0]
         polynomial = (to_eq[u], [_tidy(c.subs(to_eq)) for c in sp.Poly(owners[index], u).all_coeffs()])
-    return chosen, chains[index], notes, extra, polynomial
+    return chosen, chains[index], notes, extra, polynomial, gauges
 
 
-def _eliminate_linear(equations, unknowns, avoid, keys, to_eq):
+def _eliminate_linear(equations, unknowns, avoid, keys, to_eq, rigid=None):
     """Eliminate unknowns that appear linearly, one equation at a time.
 
-    Returns ``(order, remaining, pending)``: ``order`` the eliminated ``(unknown, expression
-    in the unknowns still remaining)`` in elimination order, the unknowns left and the
-    equations left (numerators, none identically zero). ``keys``: (file, key) of each
-    equation's source, for the one-line error when an equation fixes no unknown or an
-    unknown is fixed by no equation (:func:`_check_determined`).
+    Returns ``(order, remaining, pending, gauges)``: ``order`` the eliminated ``(unknown,
+    expression in the unknowns still remaining)`` in elimination order, the unknowns left,
+    the equations left (numerators, none identically zero) and ``gauges``: ``(unknown,
+    row)`` of each rigid-body coordinate held at 0 and the index of the equation that
+    became identically zero in its place (:func:`_undetermined`). ``keys``: (file, key) of
+    each equation's source, for the one-line error when an equation fixes no unknown or an
+    unknown is fixed by no equation (:func:`_check_determined`). ``rigid(unknown, order)``
+    says whether an unknown no equation fixes is a rigid-body coordinate (the model does
+    not depend on its position); without it such an unknown is an error.
     """
     order: list[tuple] = []
     remaining = list(unknowns)
-    pending = [sp.numer(sp.together(e)) for e in equations]
     unknown_keys = dict(zip(unknowns, keys))
-    keys = [key for key, e in zip(keys, pending) if e != 0]
-    pending = [e for e in pending if e != 0]
-    _check_determined(pending, keys, remaining, to_eq, unknown_keys)
+    dropped: list[int] = []
+    # (equation numerator, its key, its row in the residual)
+    pending = _nonzero([(sp.numer(sp.together(e)), key, row) for row, (e, key) in enumerate(zip(equations, keys))],
+                       dropped, lambda e: e != 0)
+    gauges: list[tuple] = []
     while True:
-        pick = _linear_pick(pending, remaining, avoid)
+        _undetermined([e for e, _, _ in pending], [k for _, k, _ in pending], remaining, to_eq, unknown_keys,
+                      order, rigid, gauges, dropped)
+        pick = _linear_pick([e for e, _, _ in pending], remaining, avoid)
         if pick is None:
-            return order, remaining, pending
+            return order, remaining, [e for e, _, _ in pending], gauges
         index, unknown, value = pick
         order.append((unknown, value))
         remaining.remove(unknown)
-        pending = [sp.numer(sp.together(e.subs(unknown, value))) for k, e in enumerate(pending) if k != index]
-        keys = [key for k, key in enumerate(keys) if k != index]
-        keys = [key for key, e in zip(keys, pending) if _tidy(e) != 0]
-        pending = [e for e in pending if _tidy(e) != 0]
-        _check_determined(pending, keys, remaining, to_eq, unknown_keys)
+        pending = _nonzero([(sp.numer(sp.together(e.subs(unknown, value))), key, row)
+                            for k, (e, key, row) in enumerate(pending) if k != index], dropped,
+                           lambda e: _tidy(e) != 0)
+
+
+def _nonzero(pending: list, dropped: list, nonzero) -> list:
+    """The ``(equation, key, row)`` entries whose equation is ``nonzero``; the rows of the
+    others (equations that became identically zero) are appended to ``dropped``."""
+    dropped += [row for e, _, row in pending if not nonzero(e)]
+    return [entry for entry in pending if nonzero(entry[0])]
+
+
+def _undetermined(pending, keys, remaining, to_eq, unknown_keys, order, rigid, gauges, dropped) -> None:
+    """:func:`_check_determined`, with an unknown that no equation fixes held at 0 when it is
+    a rigid-body coordinate (``rigid``) and an equation fell away in its place: appended to
+    ``order`` as ``(unknown, 0)`` and to ``gauges`` as ``(unknown, row)``."""
+    free = [u for u in remaining if not any(e.has(u) for e in pending)]
+    for unknown in free:
+        if rigid is not None and len(dropped) > len(gauges) and rigid(unknown, order):
+            gauges.append((unknown, dropped[len(gauges)]))
+            order.append((unknown, sp.Integer(0)))
+            remaining.remove(unknown)
+    _check_determined(pending, keys, remaining, to_eq, unknown_keys)
 
 
 def _low_degree_roots(pending, remaining, to_eq):
