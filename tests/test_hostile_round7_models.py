@@ -174,3 +174,198 @@ def test_a_free_body_the_model_depends_on_or_that_is_pushed_is_still_refused(tmp
         return
     assert code == 2 and len(err.splitlines()) == 1 and "one_dof.toml" in err, err
     assert all(s in err for s in shown), err
+
+
+# ---------------------------------------------------------------- steady states with several roots or none
+
+TWO_ROOT_LAW = """
+[law]
+name = "tworoot"
+inputs = ["v_r"]
+coefficient = "mu"
+
+[parameters]
+alpha = {{ default = 5.0, unit = "1/s", description = "rate", sign = "positive" }}
+mu_a = {{ default = 0.3, unit = "-", description = "first root" }}
+mu_b = {{ default = 0.5, unit = "-", description = "second root" }}
+
+[states.mu]
+rate = "{rate}"
+
+[measured]
+mu = "mu"
+v_r = "velocity"
+"""
+
+
+def _two_root(folder: Path, rate: str) -> Path:
+    (folder / "tworoot.toml").write_text(TWO_ROOT_LAW.format(rate=rate))
+    path = folder / "m.toml"
+    path.write_text(f'[model]\nname = "hoffmann_tworoot"\nmechanics = "{MODELS / "hoffmann.toml"}"\n'
+                    'friction = "tworoot.toml"\n')
+    return path
+
+
+def _hoffmann_coulomb_eigenvalues(mu, law_eigenvalue, c1=0.7471, c2=0.5985, k1=17.5, k2=18.0, k=10.0, m=1.0):
+    """Independent: the Hoffmann brake at a frozen coefficient mu (its MAD law row decouples
+    because the rate does not depend on the motion) plus the law's own eigenvalue."""
+    K = np.array([[k1 + k / 2, -k / 2 + mu * k2], [-k / 2, k2 + k / 2]])
+    A = np.block([[np.zeros((2, 2)), np.eye(2)], [-K / m, -np.diag([c1, c2]) / m]])
+    return np.concatenate([sl.eigvals(A), [law_eigenvalue]])
+
+
+@pytest.mark.parametrize("sign, root, law_eigenvalue", [("-", 0.5, -1.0), ("", 0.3, -1.0)])
+def test_of_two_valid_roots_the_one_where_the_law_relaxes_is_the_steady_state(tmp_path, sign, root, law_eigenvalue):
+    """mu' = +-alpha (mu - 0.3)(mu - 0.5): both roots are valid steady states of the brake. With
+    the + sign the root 0.5 (closest to the unloaded position, chosen before) is one where the
+    law grows on its own (d mu'/d mu = +0.2 alpha = +1 1/s), and the brake was 'unstable' with
+    max Re = +1, the law's own growth. Now the root where the law relaxes is used in either
+    sign (0.5 with the - sign, where the brake genuinely flutters at +0.1319 1/s; 0.3 with
+    the +), and the eigenvalues are the frozen-coefficient Hoffmann roots plus -1 (numpy)."""
+    model = modelgen.load_model(_two_root(tmp_path, f"{sign}alpha*(mu - mu_a)*(mu - mu_b)"))
+    ev = model.evaluator("reference")
+    assert ev.equilibrium({})["mu"][0] == pytest.approx(root, rel=1e-14)
+    expected = _hoffmann_coulomb_eigenvalues(root, law_eigenvalue)
+    assert np.allclose(np.sort_complex(ev.eigenvalues({})[0]), np.sort_complex(expected), atol=1e-12)
+    assert ev.max_real({})[0] == pytest.approx(expected.real.max(), abs=1e-12)
+    # at mu = 0.5 the brake flutters (+0.1319 1/s, above the damped boundary 0.39); at 0.3 it does not
+    assert (expected.real.max() > 0.13) == (root == 0.5) and expected.real.max() < 0.2
+    if sign == "":
+        assert "own dynamics relax" in " ".join(model.symbolic.equilibrium_notes)
+
+
+def test_a_law_without_a_real_root_is_refused_naming_the_rate_and_why(tmp_path, capsys):
+    """mu' = -alpha ((mu - 0.3)^2 + 0.005) has no real root: refused at load (it was, naming
+    only the composed file); now the rate's key and why each root fails."""
+    path = _two_root(tmp_path, "-alpha*((mu - mu_a)**2 + mu_b*0.01)")
+    assert main(["docs", str(path), "--out", str(tmp_path / "d")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "tworoot.toml" in err and "'states.mu.rate'" in err, err
+    assert "root 1: complex" in err and "root 2: complex" in err
+
+
+# ---------------------------------------------------------------- FE: a mass matrix that is not one
+
+def _mtx_symmetric(path: Path, A: np.ndarray, field: str = "real") -> None:
+    rows = [(i + 1, j + 1, A[i, j]) for j in range(A.shape[1]) for i in range(j, A.shape[0]) if A[i, j] != 0]
+    path.write_text(f"%%MatrixMarket matrix coordinate {field} symmetric\n{A.shape[0]} {A.shape[1]} {len(rows)}\n"
+                    + "".join(f"{i} {j} {float(v)!r}\n" for i, j, v in rows))
+
+
+FE_MECH = """[mechanics]
+name = "own3"
+title = "three DOF in Matrix Market"
+kind = "matrices"
+
+[parameters]
+Omega = { default = 2.0, unit = "rad/s", description = "disc speed" }
+kc = { default = 18.0, unit = "N/m", description = "contact stiffness" }
+
+[friction]
+coefficient = "mu"
+
+[matrices]
+M1 = "M.mtx"
+K1 = "K1.mtx"
+KR = "KR.mtx"
+G = "G.mtx"
+D1 = "D1.mtx"
+
+[symmetry]
+symmetric = ["M1", "K1", "D1"]
+skew = ["G"]
+
+[assembly]
+M = "M1"
+D = "D1 + Omega*G"
+K = "K1 + mu*kc*KR"
+
+[analysis]
+region = [-100.0, 100.0, -100.0, 100.0]
+"""
+OWN_M = np.array([[1.0, 0, 0.1], [0, 2.0, 0], [0.1, 0, 0.5]])
+OWN_K1 = np.array([[30.0, -5, 0], [-5, 40, -8], [0, -8, 25]])
+OWN_KR = np.array([[0, 1.0, 0], [0, 0, 0], [0, -0.3, 0]])
+OWN_G = np.array([[0, -0.2, 0], [0.2, 0, 0.1], [0, -0.1, 0]])
+OWN_D1 = np.diag([0.1, 0.2, 0.05])
+
+
+def _own_fe(folder: Path, mass: np.ndarray = OWN_M) -> Path:
+    """A 3-DOF brake written in every Matrix Market storage: M symmetric with its (3, 1) entry
+    given twice (summed), K1 integer symmetric, KR general, G skew-symmetric, D1 a complex
+    array with zero imaginary parts."""
+    folder.mkdir(parents=True, exist_ok=True)
+    if mass is OWN_M:
+        (folder / "M.mtx").write_text("%%MatrixMarket matrix coordinate real symmetric\n3 3 5\n1 1 1.0\n2 2 2\n"
+                                      "3 3 .5\n3 1 0.05\n3 1 5e-2\n")
+    else:
+        _mtx_symmetric(folder / "M.mtx", mass)
+    (folder / "K1.mtx").write_text("%%MatrixMarket matrix coordinate integer symmetric\n3 3 5\n1 1 30\n2 1 -5\n"
+                                   "2 2 40\n3 2 -8\n3 3 25\n")
+    (folder / "KR.mtx").write_text("%%MatrixMarket matrix coordinate real general\n3 3 2\n1 2 1.0\n3 2 -0.3\n")
+    (folder / "G.mtx").write_text("%%MatrixMarket matrix coordinate real skew-symmetric\n3 3 2\n2 1 0.2\n3 2 -0.1\n")
+    (folder / "D1.mtx").write_text("%%MatrixMarket matrix array complex general\n3 3\n"
+                                   + "".join(f"{float(OWN_D1[i, j])!r} 0\n" for j in range(3) for i in range(3)))
+    (folder / "mech.toml").write_text(FE_MECH)
+    path = folder / "model.toml"
+    path.write_text('[model]\nname = "own3_coulomb"\nmechanics = "mech.toml"\nfriction = "coulomb.toml"\n')
+    return path
+
+
+def _own_eigenvalues(mu, M=OWN_M, Omega=2.0, kc=18.0):
+    D, K = OWN_D1 + Omega * OWN_G, OWN_K1 + mu * kc * OWN_KR
+    A = np.block([[np.zeros((3, 3)), np.eye(3)], [-np.linalg.solve(M, K), -np.linalg.solve(M, D)]])
+    return sl.eigvals(A)
+
+
+def test_an_fe_brake_in_every_matrix_market_storage_flutters_at_the_independent_boundary(tmp_path):
+    """Eigenvalues at three mu against scipy on the hand-built matrices (5e-14), and the flutter
+    boundary mu* = 0.402182515513082 by brentq on the tool's raw max Re against brentq on the
+    independent one (1e-12)."""
+    from scipy.optimize import brentq
+
+    ev = modelgen.load_model(_own_fe(tmp_path)).evaluator()
+    for mu in (0.1, 0.5, 1.5):
+        assert np.allclose(np.sort_complex(ev.eigenvalues({"mu": [mu]})[0]), np.sort_complex(_own_eigenvalues(mu)),
+                           atol=5e-14)
+    own = brentq(lambda mu: _own_eigenvalues(mu).real.max(), 0.2, 0.6, xtol=1e-15)
+    tool = brentq(lambda mu: ev.max_real({"mu": [mu]}, neutral=False)[0], 0.2, 0.6, xtol=1e-15)
+    assert own == pytest.approx(0.402182515513082, abs=1e-12) and tool == pytest.approx(own, abs=1e-12)
+    assert ev.is_stable({"mu": [own * (1 - 1e-4), own * (1 + 1e-4)]}).tolist() == [True, False]
+
+
+def test_an_fe_mass_matrix_with_a_negative_eigenvalue_behind_positive_minors_is_invalid(tmp_path, capsys):
+    """M = [[1, .9, .9], [.9, 1, -.9], [.9, -.9, 1]]: every diagonal entry and 2 x 2 minor is
+    positive, its eigenvalues (numpy) are -0.8, 1.9, 1.9. `cea` reported 'divergence' at
+    +5.85 1/s; now the set is invalid, one line naming assembly.M, exit 2."""
+    bad = np.array([[1.0, 0.9, 0.9], [0.9, 1.0, -0.9], [0.9, -0.9, 1.0]])
+    assert np.linalg.eigvalsh(bad) == pytest.approx([-0.8, 1.9, 1.9])
+    assert _own_eigenvalues(0.3, M=bad).real.max() > 5
+    path = _own_fe(tmp_path, bad)
+    assert main(["cea", str(path), "--set", "mu=0.3"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "assembly.M" in err and "1 negative eigenvalue" in err, err
+    valid, reason = modelgen.load_model(path).evaluator().validity({"mu": [0.3]})
+    assert not valid[0] and "not positive semi-definite" in reason[0]
+
+
+def test_the_inertia_of_a_large_sparse_mass_matrix_counts_its_negative_eigenvalues():
+    """Beyond the dense size, the LDL^T inertia (SuperLU, symmetric mode): 2 x 2 blocks
+    [[1, b], [b, 1]] (eigenvalues 1 +- b) with b > 1 in 0, 1 and 3 of them, symmetrically
+    permuted at random; a massless DOF is left out; the dense path agrees."""
+    import scipy.sparse as sp
+
+    from modelgen.fe.system import DENSE_INERTIA, negative_eigenvalues
+
+    rng = np.random.default_rng(7)
+    blocks = DENSE_INERTIA // 2 + 50
+    for count in (0, 1, 3):
+        b = rng.uniform(0.1, 0.9, blocks)
+        b[rng.choice(blocks, count, replace=False)] = rng.uniform(1.2, 3.0, count)
+        A = sp.block_diag([np.array([[1.0, x], [x, 1.0]]) for x in b]).tocsr()
+        perm = rng.permutation(A.shape[0])
+        A = A[perm][:, perm]
+        assert negative_eigenvalues(A) == count
+        assert negative_eigenvalues(A[:40, :40]) == int(np.sum(np.linalg.eigvalsh(A[:40, :40].toarray()) < 0))
+    massless = sp.block_diag([sp.identity(2 * blocks), sp.csr_matrix((1, 1))]).tocsr()
+    assert negative_eigenvalues(massless) == 0

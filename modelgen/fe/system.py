@@ -393,6 +393,30 @@ class _TermChecks:
                       f"{dof + 1}, 1-based) at {self.at(pm, mu, j)}: a mass matrix is positive semi-definite, so a "
                       "term's sign or unit is wrong (its eigenvalues would read as a divergence, not as squeal)")
         self._indefinite_mass(out, pm, mu, sets, which, unique, diagonals)
+        self._mass_inertia(out, pm, mu, sets, which, unique)
+
+    def _mass_inertia(self, out, pm, mu, sets, which, unique) -> None:
+        """Fill ``out[j]`` (where still "") for sets whose assembled M has a negative
+        eigenvalue that neither a diagonal entry nor a 2 x 2 minor shows (M = [[1, .9, .9],
+        [.9, 1, -.9], [.9, -.9, 1]], eigenvalues -0.8, 1.9, 1.9, gave a confident
+        "divergence"): the inertia of the symmetric part (:func:`negative_eigenvalues`), once
+        per distinct row of M's coefficients."""
+        cache = self.__dict__.setdefault("_inertia", {})
+        for u in range(unique.shape[0]):
+            targets = [j for j in sets[which == u] if not out[j]]
+            if not targets:
+                continue
+            key = unique[u].tobytes()
+            if key not in cache:
+                M = sum(c * self.system.matrices[self.system.term_names[k][1]]
+                        for c, k in zip(unique[u], self.mass_terms))
+                cache[key] = negative_eigenvalues(sp.csr_matrix(M))
+            count = cache[key]
+            for j in targets if count else ():
+                out[j] = (f"assembly.M: the mass matrix is not positive semi-definite: its symmetric part has "
+                          f"{count} negative eigenvalue{'s' if count > 1 else ''} at {self.at(pm, mu, j)}; a term "
+                          "is permuted, mis-scaled or of the wrong sign (its eigenvalues would read as a divergence, "
+                          "not as squeal)")
 
     def _indefinite_mass(self, out, pm, mu, sets, which, unique, diagonals) -> None:
         """Fill ``out[j]`` (where still "") for sets whose assembled M has a 2 x 2 principal
@@ -527,6 +551,42 @@ def _vectors(mech, terms: dict, matrices: dict, n: int, key: str) -> np.ndarray:
                                  f"got shape {A.shape}", source=str(mech.path))
         rows.append(np.asarray(A.todense()).reshape(-1))
     return np.array(rows).reshape(len(rows), n)
+
+
+#: an eigenvalue of a mass matrix below -MASS_TOLERANCE times its largest diagonal entry is negative
+MASS_TOLERANCE = 1e-10
+#: up to this size the mass matrix's eigenvalues are computed densely, beyond it its inertia
+DENSE_INERTIA = 600
+
+
+def negative_eigenvalues(M: sp.csr_matrix) -> int:
+    """How many eigenvalues of the symmetric part of ``M`` lie below -MASS_TOLERANCE times its
+    largest diagonal entry (0 for a positive semi-definite mass matrix; DOFs with a zero
+    diagonal, massless, are left out: a PSD matrix has a zero row there, which the 2 x 2
+    minors check). Small matrices: ``eigvalsh``; large ones: Sylvester's law of inertia on
+    the LDLᵀ factorisation of ``S + MASS_TOLERANCE diag(S)`` (SuperLU, symmetric mode,
+    diagonal pivots: the signs of U's diagonal), dense when SuperLU had to pivot off the
+    diagonal and the matrix is not too large (else not judged, 0)."""
+    S = ((M + M.T) * 0.5).tocsr()
+    d = S.diagonal()
+    keep = np.flatnonzero(d > 0)
+    if not keep.size:
+        return 0
+    S, d = S[keep][:, keep], d[keep]
+    bound = MASS_TOLERANCE * float(d.max())
+    if S.shape[0] > DENSE_INERTIA:
+        import scipy.sparse.linalg as sla
+
+        try:
+            lu = sla.splu((S + sp.diags(MASS_TOLERANCE * d)).tocsc(), permc_spec="MMD_AT_PLUS_A",
+                          diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+        except RuntimeError:  # exactly singular after the shift: not positive definite there
+            lu = None
+        if lu is not None and np.array_equal(lu.perm_r, lu.perm_c):
+            return int(np.count_nonzero(lu.U.diagonal() < 0))
+        if S.shape[0] > 8 * DENSE_INERTIA:
+            return 0
+    return int(np.count_nonzero(np.linalg.eigvalsh(S.toarray()) < -bound))
 
 
 def _off_diagonal_pairs(matrices: list, n: int) -> tuple:

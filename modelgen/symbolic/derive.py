@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
 import sympy as sp
 
 from . import expressions
@@ -486,7 +487,7 @@ class _Derivation:
         equation_keys = [self.where.of(u) for u in mad]
         solution, chain, self.notes, extra, self.polynomial, gauges = _solve_equilibrium(
             self.equations, list(mad), self.defaults, self.conditions, to_eq, self.spec, self.coords,
-            _contact_coords(self.contact, self.coords, self.velocities), equation_keys, self.rigid)
+            _contact_coords(self.contact, self.coords, self.velocities), equation_keys, self.rigid, self.relaxes)
         self.residual = sp.Matrix(self.equations).subs(to_eq)
         for unknown, row in gauges:  # Newton's residual: the equation that fell away fixes the gauge
             self.residual[row, 0] = to_eq[unknown]
@@ -506,6 +507,20 @@ class _Derivation:
                                                               self.at_defaults, len(self.coords) + len(self.algebraic),
                                                               frictionless, self.fstates)
         self.validity = self.conditions + extra
+
+    def relaxes(self, values: dict) -> bool:
+        """Whether the friction law's own dynamics relax at a steady state ``values`` (MAD
+        symbol -> value at the defaults): every eigenvalue of d(rates)/d(states) at fixed
+        inputs has a negative real part (True for a law without states)."""
+        if not self.fstates:
+            return True
+        J = sp.Matrix(self.rates_a).jacobian(self.fstates).subs(self.at_rest)
+        try:
+            J = np.array(J.xreplace({**self.at_defaults, **{k: sp.Float(v) for k, v in values.items()}}).evalf(),
+                         dtype=complex)
+        except (TypeError, ValueError):
+            return True   # not a number there: no preference
+        return bool(np.all(np.isfinite(J)) and np.linalg.eigvals(J).real.max() < 0)
 
     def rigid(self, unknown, order) -> bool:
         """Whether ``unknown``, which no steady-state equation fixes, is a **rigid-body
@@ -763,16 +778,19 @@ def _mad_matrices(masses, forces, residuals, rates, coords, velocities, algebrai
 # --------------------------------------------------------------------------- equilibrium
 
 
-def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, coords, avoid, keys, rigid=None):
+def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, coords, avoid, keys, rigid=None,
+                       relaxes=None):
     """Closed-form steady state by eliminating linear unknowns, then one polynomial of degree <= 2.
 
     Returns ``(solution, chain, notes, extra_validity, polynomial, gauges)``: ``solution``
     maps every unknown to an expression in the parameters (None -> numeric fallback);
     ``chain`` is the same solution as ordered steps ``(unknown, expr in params and earlier
-    unknowns)``; ``gauges`` the rigid-body coordinates held at 0 (:func:`_eliminate_linear`).
+    unknowns)``; ``gauges`` the rigid-body coordinates held at 0 (:func:`_eliminate_linear`);
+    ``relaxes(values)`` whether the law's own dynamics relax at a root (:func:`_choose_branch`).
     """
     notes: list[str] = []
-    order, remaining, pending, gauges = _eliminate_linear(equations, unknowns, avoid, keys, to_eq, rigid)
+    order, remaining, pending, gauges, pending_keys = _eliminate_linear(equations, unknowns, avoid, keys, to_eq,
+                                                                        rigid)
     notes += [f"{to_eq.get(u, u)} = 0: {u} is a rigid-body coordinate (the model does not depend on its "
               "position, so its steady position is a choice; its mode has eigenvalue 0, marginal)"
               for u, _ in gauges]
@@ -795,7 +813,8 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
             solution[unknown] = value.subs(solution)
         solutions.append(solution)
         chains.append(chain)
-    index, why = _choose_branch(solutions, defaults, conditions, to_eq, equations, spec, coords)
+    index, why = _choose_branch(solutions, defaults, conditions, to_eq, equations, spec, coords, relaxes,
+                                pending_keys[0] if pending_keys else None)
     if why:
         notes.append(why)
     chosen = solutions[index]
@@ -810,11 +829,12 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
 def _eliminate_linear(equations, unknowns, avoid, keys, to_eq, rigid=None):
     """Eliminate unknowns that appear linearly, one equation at a time.
 
-    Returns ``(order, remaining, pending, gauges)``: ``order`` the eliminated ``(unknown,
+    Returns ``(order, remaining, pending, gauges, keys)``: ``order`` the eliminated ``(unknown,
     expression in the unknowns still remaining)`` in elimination order, the unknowns left,
     the equations left (numerators, none identically zero) and ``gauges``: ``(unknown,
     row)`` of each rigid-body coordinate held at 0 and the index of the equation that
-    became identically zero in its place (:func:`_undetermined`). ``keys``: (file, key) of
+    became identically zero in its place (:func:`_undetermined`), and the keys of the
+    equations left. ``keys``: (file, key) of
     each equation's source, for the one-line error when an equation fixes no unknown or an
     unknown is fixed by no equation (:func:`_check_determined`). ``rigid(unknown, order)``
     says whether an unknown no equation fixes is a rigid-body coordinate (the model does
@@ -833,7 +853,7 @@ def _eliminate_linear(equations, unknowns, avoid, keys, to_eq, rigid=None):
                       order, rigid, gauges, dropped)
         pick = _linear_pick([e for e, _, _ in pending], remaining, avoid)
         if pick is None:
-            return order, remaining, [e for e, _, _ in pending], gauges
+            return order, remaining, [e for e, _, _ in pending], gauges, [k for _, k, _ in pending]
         index, unknown, value = pick
         order.append((unknown, value))
         remaining.remove(unknown)
@@ -971,22 +991,45 @@ def _sqrt_args(solution: dict) -> list:
     return args
 
 
-def _choose_branch(solutions, defaults, conditions, to_eq, equations, spec, coords):
+def _choose_branch(solutions, defaults, conditions, to_eq, equations, spec, coords, relaxes=None, where=None):
     """Index of the solution that is real, solves the equations and meets every validity
-    condition at the default parameters (ties: the one closest to the unloaded position)."""
+    condition at the default parameters; among several, one where the friction law's own
+    dynamics relax (``relaxes(values)``: every eigenvalue of d(rates)/d(states) at fixed inputs
+    has a negative real part — a root where the law grows on its own is no operating point a
+    brake stays at), then the one closest to the unloaded position. None valid: one line naming
+    ``where`` (the equation the roots come from) and why each root fails."""
     if len(solutions) == 1:
         return 0, ""
-    scored = []
+    scored, failed = [], []
     for index, solution in enumerate(solutions):
         values = _real_values(solution, defaults)
         if values is None or not _branch_valid(values, defaults, conditions, to_eq, equations):
+            failed.append(_branch_failure(values, defaults, conditions, to_eq))
             continue
-        scored.append((sum(values[c] ** 2 for c in coords), index))
+        grows = int(relaxes is not None and not relaxes(values))
+        scored.append((grows, sum(values[c] ** 2 for c in coords), index))
     if not scored:
-        raise ModelFileError(f"none of the {len(solutions)} steady-state branches satisfies the validity "
-                             "conditions at the default parameters", source=str(spec.path))
+        why = "; ".join(f"root {i + 1}: {text}" for i, text in enumerate(failed))
+        message = (f"none of the {len(solutions)} steady-state branches is real and satisfies the validity "
+                   f"conditions at the default parameters ({why}): the model has no steady state there")
+        raise _fail(where, message) if where else ModelFileError(message, source=str(spec.path))
     scored.sort()
-    return scored[0][1], _branch_why(len(solutions), conditions, len(scored))
+    return scored[0][-1], _branch_why(len(solutions), conditions, len(scored),
+                                      sum(1 for grows, _, _ in scored if not grows))
+
+
+def _branch_failure(values, defaults: dict, conditions, to_eq: dict) -> str:
+    """Why a root is not a steady state at the defaults, in words."""
+    if values is None:
+        return "complex or not finite"
+    at = {to_eq[u]: v for u, v in values.items()}
+    for reason, cond in conditions:
+        try:
+            if float(cond.subs(defaults).subs(at)) <= 0:
+                return reason
+        except (TypeError, ValueError):
+            continue
+    return "does not solve the equations"
 
 
 def _real_values(solution: dict, defaults: dict) -> dict | None:
@@ -1014,12 +1057,16 @@ def _branch_valid(values: dict, defaults: dict, conditions, to_eq: dict, equatio
                    for _, cond in conditions)
 
 
-def _branch_why(n_solutions: int, conditions, n_valid: int) -> str:
-    """The sentence saying how the branch was chosen among ``n_solutions`` roots."""
+def _branch_why(n_solutions: int, conditions, n_valid: int, n_relaxing: int | None = None) -> str:
+    """The sentence saying how the branch was chosen among ``n_solutions`` roots
+    (``n_relaxing`` of the ``n_valid`` valid ones where the law's own dynamics relax)."""
     reasons = "; ".join(reason for reason, _ in conditions)
     why = (f"{n_solutions} roots; the branch used is the one that is real and valid at the default "
            f"parameters (excluded: {reasons})")
-    if n_valid > 1:
+    if n_valid > 1 and n_relaxing is not None and 0 < n_relaxing < n_valid:
+        why += (f"; several are valid there, {n_relaxing} where the friction law's own dynamics relax (the others "
+                "grow on their own: no operating point): of those, the one closest to the unloaded position is used")
+    elif n_valid > 1:
         why += "; several are valid there: the one closest to the unloaded position is used"
     return why
 
