@@ -17,7 +17,8 @@ import numpy as np
 
 from .parameters import broadcast
 
-#: a set whose |max Re| is at most this many eps times ||A||_F is marginal (:meth:`Evaluator.neutral`)
+#: a set whose |max Re| is at most this many eps times ||A||_F (A balanced, :func:`frobenius`) is marginal
+#: (:meth:`Evaluator.neutral`)
 NEUTRAL_ULPS = 1000.0
 NEUTRAL = ("marginal: max Re {value:.3g} 1/s is within the eigenvalues' round-off ({tol:.3g} 1/s) of 0: no mode "
            "grows, counted stable (its stability rests on damping the model does not have)")
@@ -64,7 +65,7 @@ class Evaluator(abc.ABC):
 
     def neutral(self, params, values: np.ndarray) -> np.ndarray:
         """Reasons (object (N,), "" where none) for the *marginal* sets: those whose max Re
-        ``values`` lies within the eigenvalues' round-off of 0, :data:`NEUTRAL_ULPS` eps ||A||_F.
+        ``values`` lies within the eigenvalues' round-off of 0, :data:`NEUTRAL_ULPS` eps ||A||_F (A balanced).
         An undamped structure below its flutter boundary has max Re = +-3e-16 by round-off: no
         mode grows, and the sign of the round-off is not a verdict. :meth:`max_real` enters
         such a set as minus its bound, so it is counted stable, never unstable by round-off
@@ -85,7 +86,7 @@ class Evaluator(abc.ABC):
         P = self.parameter_array(params)
         P = np.broadcast_to(P, (P.shape[0], values.size))[:, near]
         A = np.asarray(self.state_matrix(dict(zip(self.parameter_names, P))), dtype=np.float64)
-        tol = NEUTRAL_ULPS * np.finfo(np.float64).eps * np.sqrt(np.sum(A * A, axis=(1, 2)))
+        tol = NEUTRAL_ULPS * np.finfo(np.float64).eps * frobenius(A)
         hit = np.abs(values[near]) <= tol
         return near[hit], tol[hit]
 
@@ -97,7 +98,8 @@ class Evaluator(abc.ABC):
         if screen is None:
             with np.errstate(all="ignore"):
                 A = np.asarray(self.state_matrix({}), dtype=np.float64)
-            norm = float(np.sqrt(np.sum(A * A))) if A.size and np.all(np.isfinite(A)) else 0.0
+            norm = float(np.sqrt(np.sum(frobenius(A.reshape((-1,) + A.shape[-2:])) ** 2))) \
+                if A.size and np.all(np.isfinite(A)) else 0.0
             screen = self._screen = max(1e-8, 1e4 * NEUTRAL_ULPS * np.finfo(np.float64).eps * norm)
         return screen
 
@@ -150,6 +152,33 @@ class Evaluator(abc.ABC):
 
     def set_threads(self, n_threads: int) -> None:  # noqa: B027  (optional hook, no-op by default)
         """Threads for backends that run in parallel; results never depend on it."""
+
+
+def frobenius(A: np.ndarray, sweeps: int = 8) -> np.ndarray:
+    """Frobenius norms (N,) of the matrices ``A`` (N, n, n) after balancing: a diagonal
+    similarity ``D^-1 A D`` (powers of 2, Parlett-Reinsch sweeps, as LAPACK balances before
+    computing eigenvalues) that leaves the eigenvalues and scales the norm to theirs. The
+    state matrix [[0, I], [-K/M, -D/M]] has entries of size omega^2 while its eigenvalues are
+    of size omega: unbalanced, the round-off bound 1000 eps ||A||_F of a brake in extreme units
+    (omega ~ 1e80 1/s) was 7e148 1/s and called a flutter of +2.3e79 1/s marginal, stable.
+    Scaled so that it does not overflow (entries beyond 1e154 squared to inf)."""
+    A = np.abs(np.asarray(A, dtype=np.float64))
+    scale = A.max(axis=(1, 2), initial=0.0)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        A = np.where(scale[:, None, None] > 0, A / scale[:, None, None], 0.0)
+        n = A.shape[-1]
+        off = ~np.eye(n, dtype=bool)
+        for _ in range(sweeps):
+            for i in range(n):
+                c = np.sum(A[:, off[i], i], axis=-1)          # column i off the diagonal
+                r = np.sum(A[:, i, off[i]], axis=-1)          # row i off the diagonal
+                f = np.where((c > 0) & (r > 0), np.exp2(np.round(0.5 * np.log2(np.where(c > 0, c, 1.0)
+                                                                                / np.where(r > 0, r, 1.0)))), 1.0)
+                A[:, :, i] /= f[:, None]
+                A[:, i, :] *= f[:, None]
+        peak = A.max(axis=(1, 2), initial=0.0)
+        unit = np.where(peak[:, None, None] > 0, A / peak[:, None, None], 0.0)
+        return scale * peak * np.sqrt(np.sum(unit * unit, axis=(1, 2)))
 
 
 def law_signs(model, parameter_names) -> tuple[tuple[int, str, bool], ...]:

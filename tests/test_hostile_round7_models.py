@@ -369,3 +369,45 @@ def test_the_inertia_of_a_large_sparse_mass_matrix_counts_its_negative_eigenvalu
         assert negative_eigenvalues(A[:40, :40]) == int(np.sum(np.linalg.eigvalsh(A[:40, :40].toarray()) < 0))
     massless = sp.block_diag([sp.identity(2 * blocks), sp.csr_matrix((1, 1))]).tocsr()
     assert negative_eigenvalues(massless) == 0
+
+
+# ---------------------------------------------------------------- extreme units: the marginal bound
+
+
+def test_a_brake_in_extreme_units_keeps_its_flutter_verdict_in_every_evaluator(tmp_path):
+    """The Hoffmann brake with stiffnesses x1e80 and mass 1e-80 (omega ~ 1e80 1/s, legal
+    values): every eigenvalue is 1e80 times the unit brake's (numpy on the hand-built
+    matrices). The round-off bound 1000 eps ||A||_F of the unbalanced state matrix (entries
+    ~1e161) was 7e148 1/s: the flutter at mu = 0.6 (+2.26e79 1/s) was 'marginal' with max Re
+    -inf, is_stable True in the reference and False for the stable mu = 0.1 in numpy/C (its
+    characteristic polynomial overflows). Now max Re is the eigenvalue's and is_stable agrees."""
+    path = tmp_path / "m.toml"
+    path.write_text('[model]\nname = "hoffmann_extreme"\nmechanics = "hoffmann.toml"\nfriction = "coulomb.toml"\n\n'
+                    "[defaults]\nk1 = 1.75e81\nk2 = 1.8e81\nk = 1.0e81\nm = 1.0e-80\n")
+    s = 1e80
+    expected = [_hoffmann_coulomb_eigenvalues(mu, 0.0)[:4].real.max() * s   # c/m scales like sqrt(k/m)
+                for mu in (0.1, 0.6)]
+    assert expected[0] < 0 < expected[1]
+    model = modelgen.load_model(path)
+    for backend in BACKENDS:
+        ev = model.evaluator(backend)
+        p = {"mu": np.array([0.1, 0.6])}
+        with np.errstate(over="ignore"):
+            assert ev.max_real(p) == pytest.approx(expected, rel=1e-9), backend
+            assert ev.is_stable(p).tolist() == [True, False], backend
+
+
+def test_the_balanced_bound_keeps_the_undamped_brake_marginal():
+    """The undamped Hoffmann brake below mu* stays marginal (raw max Re ~3e-16, the balanced
+    bound 2.2e-12 1/s, was 7e-12 unbalanced); the bound of a matrix is that of any diagonal
+    similarity of it (balancing is invariant)."""
+    from modelgen.evaluator import frobenius
+
+    ev = modelgen.load_model("hoffmann_coulomb").evaluator("numpy")
+    p = {"c1": np.zeros(4), "c2": np.zeros(4), "mu": np.linspace(0.05, 0.27, 4)}
+    raw, decided = ev.max_real(p, neutral=False), ev.max_real(p)
+    assert np.all(np.abs(raw) < 1e-14) and np.all((decided < -1e-12) & (decided > -5e-12))
+    A = ev.state_matrix({})
+    T = np.diag([1e3, 1e-2, 7.0, 1e5])
+    similar = np.linalg.solve(T, A[0]) @ T
+    assert frobenius(similar[None])[0] == pytest.approx(frobenius(A)[0], rel=0.5)

@@ -264,7 +264,8 @@ class GeneratedEvaluator(Evaluator):
         Routh-Hurwitz finds not stable whose roots all lie left of the marginal screen
         (:meth:`~modelgen.evaluator.Evaluator._neutral_screen`; the polynomial shifted by it
         passes) may be marginal: only those have their eigenvalues computed, and a marginal
-        one is stable (an undamped brake below its flutter boundary, max Re +-3e-16).
+        one is stable (an undamped brake below its flutter boundary, max Re +-3e-16); so do
+        the sets whose polynomial coefficients overflow (eigenvalues beyond ~1e77 1/s).
         """
         p, why = self._checked(params)
         stable = self._is_stable_of(p) & (why == "")
@@ -272,7 +273,11 @@ class GeneratedEvaluator(Evaluator):
         if maybe.size:
             q = np.ascontiguousarray(np.broadcast_to(p, (p.shape[0], stable.size))[:, maybe])
             poly = self._set_major("char_poly", q, (self.n_finite + 1,))
-            near = numeric.hurwitz_stable(numeric.shifted(poly, -self._neutral_screen()))
+            # coefficients that overflow (a model in extreme units: the constant term is the product
+            # of the eigenvalues) say nothing: those sets are decided by their eigenvalues too
+            with np.errstate(over="ignore", invalid="ignore"):
+                near = numeric.hurwitz_stable(numeric.shifted(poly, -self._neutral_screen())) | \
+                    ~np.isfinite(poly).all(axis=-1)
             if near.any():
                 sub = dict(zip(self.parameter_names, q[:, near]))
                 with np.errstate(invalid="ignore"):

@@ -205,8 +205,8 @@ class _EvaluatorStep:
             return None
         k = len(ids)
         return {"applications": k, "ids": ids,
-                "rule": f"|max Re| <= {NEUTRAL_ULPS:g} eps ||A||_F: no mode grows; counted stable (enters as minus "
-                        "the bound)",
+                "rule": f"|max Re| <= {NEUTRAL_ULPS:g} eps ||A||_F (A balanced): no mode grows; counted stable "
+                        "(enters as minus the bound)",
                 "sentence": (f"{count(k, 'application')} counted stable {plural(k, 'is')} only "
                              "marginally stable: the least damped eigenvalue lies on the imaginary axis within "
                              "round-off (an undamped structure below its flutter boundary), so no mode grows, but the "
