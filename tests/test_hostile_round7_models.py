@@ -411,3 +411,75 @@ def test_the_balanced_bound_keeps_the_undamped_brake_marginal():
     T = np.diag([1e3, 1e-2, 7.0, 1e5])
     similar = np.linalg.solve(T, A[0]) @ T
     assert frobenius(similar[None])[0] == pytest.approx(frobenius(A)[0], rel=0.5)
+
+
+def test_the_same_rigid_body_brake_as_equations_and_as_matrices_agrees_and_both_call_it_marginal(tmp_path):
+    """The 1-DOF Stribeck oscillator with a free damped body, once as an equation model, once
+    as FE matrices (Matrix Market, force column and contact rows): the same eigenvalues
+    {0, -c3/m3, oscillator roots} (1e-12), and where the oscillator is stable both count the
+    set marginal with a finite round-off bound. The FE accuracy of lambda = 0 was inf (the
+    left vector's inverse iteration was nudged by 1e-12 x 1e-300 and P(0) = K stayed
+    singular), so the rigid-body mode entered as -inf and the max Re shown was the next mode's."""
+    law_ev = modelgen.load_model(_model(tmp_path / "law", FREE)).evaluator("reference")
+    folder = tmp_path / "fe"
+    folder.mkdir()
+    for name, text in {"E11": "1 1 1", "E22": "2 2 1"}.items():
+        (folder / f"{name}.mtx").write_text(f"%%MatrixMarket matrix coordinate real general\n2 2 1\n{text}\n")
+    (folder / "e1.mtx").write_text("%%MatrixMarket matrix array real general\n2 1\n1\n0\n")
+    (folder / "mech.toml").write_text("""[mechanics]
+name = "onefree"
+title = "a sliding mass and a free body as matrices"
+kind = "matrices"
+
+[parameters]
+m = { default = 1.0, unit = "kg", description = "mass" }
+m3 = { default = 2.0, unit = "kg", description = "free mass" }
+kx = { default = 20.0, unit = "N/m", description = "spring" }
+c = { default = 0.1, unit = "N s/m", description = "damper" }
+c3 = { default = 0.3, unit = "N s/m", description = "free damper" }
+N = { default = 10.0, unit = "N", description = "normal load" }
+v_belt = { default = 0.1, unit = "m/s", description = "belt speed" }
+
+[friction]
+coefficient = "mu"
+force = "N*e1"
+
+[matrices]
+E11 = "E11.mtx"
+E22 = "E22.mtx"
+e1 = "e1.mtx"
+
+[assembly]
+M = "m*E11 + m3*E22"
+D = "c*E11 + c3*E22"
+K = "kx*E11"
+
+[contact.v_r]
+value = "v_belt"
+velocity = "-e1"
+
+[contact.F_n]
+value = "N"
+
+[analysis]
+region = [-100.0, 100.0, -100.0, 100.0]
+
+[[validity]]
+condition = "v_r > 0"
+reason = "not sliding"
+""")
+    (folder / "model.toml").write_text('[model]\nname = "onefree_stribeck"\nmechanics = "mech.toml"\n'
+                                       f'friction = "{MODELS / "stribeck.toml"}"\n')
+    fe_ev = modelgen.load_model(folder / "model.toml").evaluator()
+    v = np.array([0.05, 2.0])
+    for i in range(2):
+        a = np.sort_complex(fe_ev.eigenvalues({"v_belt": v[i:i + 1]})[0])
+        b = np.sort_complex(law_ev.eigenvalues({"v_belt": v[i:i + 1]})[0])
+        assert np.allclose(a, b, atol=1e-12)
+    tau = fe_ev.solve({"v_belt": v[1:]})[0].tolerances
+    assert np.all(np.isfinite(tau)) and tau.max() < 1e-10
+    for ev in (fe_ev, law_ev):
+        values = ev.max_real({"v_belt": v})
+        assert values[0] == pytest.approx(1.0358049, abs=1e-7)
+        assert -1e-10 < values[1] < 0
+        assert ev.is_stable({"v_belt": v}).tolist() == [False, True]

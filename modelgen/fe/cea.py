@@ -67,6 +67,7 @@ region, residual, realness and tolerance rules.
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -385,8 +386,13 @@ def _left_vector(pencil: _Pencil, lam: complex) -> np.ndarray | None:
     """Left eigenvector by two steps of inverse iteration on ``P(λ)ᴴ`` (None when it fails).
     An eigenvalue computed to the last bit (a DOF decoupled from the rest) can make ``P(λ)``
     exactly singular in floating point, a zero pivot: the iteration is then repeated at ``λ``
-    moved by ``NUDGE`` relative, which converges to the same vector."""
-    for shift in (lam, lam + NUDGE * max(abs(lam), 1e-300) * (1 + 1j)):
+    moved by ``NUDGE`` relative, which converges to the same vector. Relative to ``|λ|`` or,
+    for ``λ = 0`` exactly (a rigid-body mode: ``P(0) = K`` singular), to the pencil's own
+    eigenvalue scale ``sqrt(‖K‖/‖M‖)``: a move relative to 1e-300 left ``P`` singular, the
+    condition number infinite and the mode's accuracy ``inf``."""
+    nm, nd, nk = pencil.norms
+    typical = math.sqrt(nk / nm) if nm > 0 and nk > 0 else (nd / nm if nm > 0 and nd > 0 else 1.0)
+    for shift in (lam, lam + NUDGE * max(abs(lam), typical if abs(lam) < NUDGE * typical else 1e-300) * (1 + 1j)):
         y = _inverse_iteration(pencil.at(shift), pencil.n)
         if y is not None:
             return y
