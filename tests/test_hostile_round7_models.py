@@ -483,3 +483,30 @@ reason = "not sliding"
         assert values[0] == pytest.approx(1.0358049, abs=1e-7)
         assert -1e-10 < values[1] < 0
         assert ev.is_stable({"v_belt": v}).tolist() == [False, True]
+
+
+@pytest.mark.parametrize("term, factor", [("+ 1000*mu*k2*E12", "1000 times"), ("+ 0.001*mu*k2*E12", "0.001 times"),
+                                          ("+ 0*mu*k2*E12", "no friction stiffness")])
+def test_an_fe_friction_stiffness_that_is_another_multiple_of_the_declared_force_is_refused(tmp_path, capsys, term,
+                                                                                           factor):
+    """The Hoffmann brake as matrices declares its friction force g = F_n t1 and F_n's
+    displacement row -k2 e2, so dK/dmu must be -dg/dx = k2 E12. Written x1000 (the stiffness
+    in N/mm, the force in N: a unit change applied to part of the matrices) or x0 (no friction
+    stiffness: the brake cannot flutter by it) it was analysed as written (only -1 x was
+    refused); now refused in one line naming assembly.K and the factor, exit 2. The right
+    file (x1) still gives the independent flutter (numpy: +0.0120 1/s at mu = 0.4)."""
+    data = Path(__file__).parent / "data" / "fe_hoffmann"
+    for f in data.iterdir():
+        if f.is_file():
+            (tmp_path / f.name).write_bytes(f.read_bytes())
+    target = tmp_path / "hoffmann_matrix_coulomb.toml"
+    target.write_text(target.read_text().replace("../../../modelgen/models/", str(MODELS) + "/"))
+    mech = tmp_path / "hoffmann_matrices.toml"
+    right = mech.read_text()
+    ok = modelgen.load_model(target).evaluator().max_real({"mu": [0.4]})[0]
+    assert ok == pytest.approx(_hoffmann_coulomb_eigenvalues(0.4, -1.0)[:4].real.max(), abs=1e-10) and ok > 0.011
+    mech.write_text(right.replace("+ mu*k2*E12", term))
+    assert main(["cea", str(target)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "hoffmann_matrices.toml" in err and "'assembly.K'" in err, err
+    assert factor in err
