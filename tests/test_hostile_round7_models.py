@@ -510,3 +510,26 @@ def test_an_fe_friction_stiffness_that_is_another_multiple_of_the_declared_force
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "hoffmann_matrices.toml" in err and "'assembly.K'" in err, err
     assert factor in err
+
+
+def test_newton_starts_at_the_root_where_the_law_relaxes_when_there_is_no_closed_form(tmp_path):
+    """mu' = -alpha (mu - 0.2)(mu - 0.35)(1 + tanh(mu)/10): no closed form (Newton). From the
+    residual linearised at zero Newton went to mu = 0.2, where the law grows on its own
+    (d mu'/d mu = +0.15 alpha (1 + tanh(0.2)/10) = +0.7648 1/s): the brake was 'unstable' with
+    max Re +0.7648, the law's own growth. Now the start is the root where the law relaxes,
+    0.35 (-0.7667 1/s), and the brake is stable there (below the damped boundary 0.3916):
+    max Re of the frozen-coefficient Hoffmann roots (numpy) in every evaluator."""
+    path = _two_root(tmp_path, "-alpha*(mu - mu_a)*(mu - mu_b)*(1 + 0.1*tanh(mu))")
+    text = (tmp_path / "tworoot.toml").read_text()
+    (tmp_path / "tworoot.toml").write_text(text.replace("default = 0.3,", "default = 0.2,")
+                                           .replace("default = 0.5,", "default = 0.35,"))
+    model = modelgen.load_model(path)
+    assert model.symbolic.equilibrium is None
+    law = -5.0 * (0.35 - 0.2) * (1 + 0.1 * np.tanh(0.35))
+    expected = _hoffmann_coulomb_eigenvalues(0.35, law)
+    assert expected.real.max() < 0
+    for backend in BACKENDS:
+        ev = model.evaluator(backend)
+        assert ev.equilibrium({})["mu"][0] == pytest.approx(0.35, rel=1e-12), backend
+        assert ev.max_real({})[0] == pytest.approx(expected.real.max(), abs=1e-10), backend
+        assert ev.is_stable({}).tolist() == [True], backend

@@ -503,9 +503,11 @@ class _Derivation:
             self.chain = []
             frictionless = _frictionless(self.mech, self.mech_expr, self.contact, self.positive, self.back,
                                          self.placeholder, self.at_rest, to_eq)
-            self.guess, self.steady_defaults = _default_guess(self.spec, self.where, self.residual, self.eq_syms,
-                                                              self.at_defaults, len(self.coords) + len(self.algebraic),
-                                                              frictionless, self.fstates)
+            back = {s: u for u, s in to_eq.items()}
+            self.guess, self.steady_defaults = _default_guess(
+                self.spec, self.where, self.residual, self.eq_syms, self.at_defaults,
+                len(self.coords) + len(self.algebraic), frictionless, self.fstates,
+                lambda root: self.relaxes({back[s]: v for s, v in root.items()}))
         self.validity = self.conditions + extra
 
     def relaxes(self, values: dict) -> bool:
@@ -1081,17 +1083,18 @@ def _frictionless(mech, mech_expr, contact, positive, back, placeholder, at_rest
 
 
 def _default_guess(spec, where, residual, eq_syms, at_defaults, n_mechanics, frictionless,
-                   fstates) -> tuple[dict, dict]:
+                   fstates, relaxes=None) -> tuple[dict, dict]:
     """Newton's start for every parameter set: the residual's linearisation at zero where
-    Newton converges from it at the defaults, else the steady state at the defaults found
-    from the model's operating point (:mod:`.steady_start`). A model whose steady state is
+    Newton converges from it at the defaults (to a root where the law relaxes, ``relaxes``),
+    else the steady state at the defaults found from the model's operating point
+    (:mod:`.steady_start`). A model whose steady state is
     not finite at its defaults is refused here, at load, naming the law's rate (or
     coefficient). Returns ``(guess, steady state at the defaults {symbol: float})``."""
     from .steady_start import default_steady_state
 
     linear = _linear_guess(residual, eq_syms)
     found, why, from_linear = default_steady_state(residual, eq_syms, at_defaults, linear, n_mechanics,
-                                                   frictionless)
+                                                   frictionless, relaxes)
     if found is None:
         key = where.of(fstates[0]) if fstates else (where.law, "law.coefficient")
         raise _fail(key, why)

@@ -127,7 +127,7 @@ def _root(rows, unknowns, start) -> tuple[np.ndarray | None, bool]:
 
 
 def default_steady_state(residual: sp.Matrix, unknowns, defaults: dict, linear_guess: dict, n_mechanics: int,
-                         frictionless: sp.Matrix) -> tuple[dict | None, str, bool]:
+                         frictionless: sp.Matrix, relaxes=None) -> tuple[dict | None, str, bool]:
     """``(steady state at the defaults {unknown: float}, "", from_linear_guess)``, or
     ``(None, why, False)``; ``from_linear_guess``: Newton converged from the linearisation at zero.
 
@@ -136,8 +136,41 @@ def default_steady_state(residual: sp.Matrix, unknowns, defaults: dict, linear_g
     -> value; linear_guess: the residual's linearisation at zero (unknown -> expression);
     n_mechanics: how many unknowns (and rows) are coordinates and algebraic coordinates;
     frictionless: the mechanics rows with the friction coefficient set to zero.
+    ``relaxes(root)``: whether the friction law's own dynamics relax at a root; a root where
+    they grow (no operating point a brake stays at) is replaced by one where they relax,
+    searched from the law-state starts of the second stage, when there is one.
     """
-    unknowns = list(unknowns)
+    found, why, linear = _default_root(residual, list(unknowns), defaults, linear_guess, n_mechanics, frictionless)
+    if found is None or relaxes is None or relaxes(found):
+        return found, why, linear
+    other = _relaxing_root(residual.xreplace(defaults), list(unknowns), n_mechanics, frictionless.xreplace(defaults),
+                           found, relaxes)
+    return (other, "", False) if other is not None else (found, why, linear)
+
+
+def _relaxing_root(at, unknowns, n_mechanics: int, frictionless, found: dict, relaxes) -> dict | None:
+    """A root of ``at`` where the law relaxes, from the mechanics at rest and law-state starts
+    (:data:`STATE_STARTS` and multiples of the root ``found``'s states); None without one."""
+    mech, law = unknowns[:n_mechanics], unknowns[n_mechanics:]
+    rest = _newton(frictionless, mech, np.zeros(len(mech)))
+    if rest is None or not law:
+        return None
+    states0 = np.array([found[u] for u in law])
+    starts = [np.full(len(law), v) for v in STATE_STARTS] + [f * states0 for f in (0.5, 1.5, 2.0, -1.0)]
+    law_rows = at[n_mechanics:, :].xreplace(dict(zip(mech, rest)))
+    for start in starts:
+        states, _ = _root(law_rows, law, start)
+        if states is None:
+            continue
+        x, _ = _root(at, unknowns, np.concatenate([rest, states]))
+        if x is not None and relaxes(dict(zip(unknowns, x))):
+            return dict(zip(unknowns, x))
+    return None
+
+
+def _default_root(residual: sp.Matrix, unknowns: list, defaults: dict, linear_guess: dict, n_mechanics: int,
+                  frictionless: sp.Matrix) -> tuple[dict | None, str, bool]:
+    """:func:`default_steady_state` before the law's relaxation is judged."""
     at = residual.xreplace(defaults)
     start = [sp.sympify(linear_guess.get(u, 0)).xreplace(defaults) for u in unknowns]
     try:
