@@ -533,3 +533,29 @@ def test_newton_starts_at_the_root_where_the_law_relaxes_when_there_is_no_closed
         assert ev.equilibrium({})["mu"][0] == pytest.approx(0.35, rel=1e-12), backend
         assert ev.max_real({})[0] == pytest.approx(expected.real.max(), abs=1e-10), backend
         assert ev.is_stable({}).tolist() == [True], backend
+
+
+@pytest.mark.parametrize("sign", ["-", ""])
+def test_an_fe_brake_with_a_two_root_law_uses_the_root_where_the_law_relaxes_as_the_equation_model(tmp_path, sign):
+    """The Hoffmann brake as matrices with mu' = +-alpha (mu - 0.3)(mu - 0.5): sympy's two roots
+    made the FE law fall back to Newton from the rates linearised at 0, which went to 0.3 —
+    with the - sign a root where the law grows (+1 1/s): 'divergence' at lambda = +1, the law's
+    own growth. Now per set the root where it relaxes, and the FE eigenvalues equal the
+    equation model's (1e-12): flutter +0.1319 1/s at 0.5 (- sign), stable at 0.3 (+ sign)."""
+    data = Path(__file__).parent / "data" / "fe_hoffmann"
+    for f in data.iterdir():
+        if f.is_file():
+            (tmp_path / f.name).write_bytes(f.read_bytes())
+    eq_path = _two_root(tmp_path, f"{sign}alpha*(mu - mu_a)*(mu - mu_b)")
+    fe_path = tmp_path / "fe_tworoot.toml"
+    fe_path.write_text('[model]\nname = "fe_tworoot"\nmechanics = "hoffmann_matrices.toml"\n'
+                       'friction = "tworoot.toml"\n')
+    eq_ev = modelgen.load_model(eq_path).evaluator("reference")
+    fe_ev = modelgen.load_model(fe_path).evaluator()
+    p = {"alpha": np.array([5.0, 2.0])}
+    for i in range(2):
+        one = {"alpha": p["alpha"][i:i + 1]}
+        assert np.allclose(np.sort_complex(fe_ev.eigenvalues(one)[0]), np.sort_complex(eq_ev.eigenvalues(one)[0]),
+                           atol=1e-12)
+    expected = 0.13192754432573528 if sign == "-" else -0.18585533
+    assert fe_ev.max_real(p) == pytest.approx([expected] * 2, abs=1e-8)

@@ -14,7 +14,10 @@ it (the one home of a law's symbolic form and facts). Inputs with a declared con
 ``abs(F_n*v_r)`` is ``F_n*v_r`` there, as in :mod:`modelgen.symbolic.derive`.
 
 The steady state is closed-form when sympy solves ``f = 0`` for ``s`` uniquely, else a
-batched Newton iteration from the solution of the rates linearised at ``s = 0``.
+batched Newton iteration from the solution of the rates linearised at ``s = 0``. A root where
+the law's own dynamics grow (an eigenvalue of ``A`` with a positive real part: no operating
+point a brake stays at) is replaced, per set, by one where they relax — one of sympy's several
+closed-form roots, or Newton from other starts — where there is one.
 """
 
 from __future__ import annotations
@@ -83,6 +86,7 @@ class LinearisedLaw:
         self.closed_form = None
         self._steady = None
         self._guess = None
+        self._branches = []
         if s:
             self._steady_state_functions(rates_branch, q, u, s, back)
         self._conditions = [(c.reason, vector_function([expressions.to_sympy(c.tree, namespace)], args))
@@ -100,6 +104,10 @@ class LinearisedLaw:
             self.closed_form = {str(x): solved[x] for x in s}
             self._steady = vector_function([solved[x] for x in s], list(q) + list(u))
             return
+        if len(solutions) > 1 and all(set(solution) == set(s) for solution in solutions):
+            # several roots: per set the one where the law relaxes (:meth:`steady_states`)
+            self._branches = [vector_function([solution[x].subs(back) for x in s], list(q) + list(u))
+                              for solution in solutions]
         zero = dict.fromkeys(s, 0)
         jacobian = rates.jacobian(s).subs(zero)
         try:
@@ -121,7 +129,40 @@ class LinearisedLaw:
         if self._steady is not None:
             states = self._steady(columns, n)
             return states, np.all(np.isfinite(states), axis=0)
-        states = self._guess(columns, n)
+        states, converged = self._newton(columns, self._guess(columns, n), n)
+        relaxed = self.relaxes(columns, states, n)
+        if relaxed.all():
+            return states, converged
+        # a root where the law grows on its own is no operating point: another root where it
+        # relaxes, from the closed-form branches or Newton from other starts, where there is one
+        candidates = [branch(columns, n) for branch in self._branches]
+        candidates += [self._newton(columns, factor * np.where(np.isfinite(states), states, 1.0), n)[0]
+                       for factor in (0.5, 1.5, 2.0, -1.0)]
+        for other in candidates:
+            better = ~relaxed & self.relaxes(columns, other, n)
+            states[:, better], converged[better] = other[:, better], True
+            relaxed |= better
+        return states, converged
+
+    def relaxes(self, columns: list, states: np.ndarray, n: int) -> np.ndarray:
+        """bool (N,): ``states`` is a finite root where every eigenvalue of ``∂f/∂s`` has a
+        negative real part (the law's own dynamics relax)."""
+        with np.errstate(all="ignore"):
+            residual = self._rates(columns + list(states), n)
+            A = self._rate_jacobian(columns + list(states), n).reshape(self.n_states, self.n_states, n)
+            A = A.transpose(2, 0, 1)
+            finite = np.all(np.isfinite(A), axis=(1, 2)) & np.all(np.isfinite(states), axis=0)
+            scale = 1.0 + np.max(np.abs(np.where(np.isfinite(states), states, 0.0)), axis=0)
+            size = 1.0 + np.max(np.abs(np.where(np.isfinite(A), A, 0.0)), axis=(1, 2))
+            root = np.all(np.abs(residual) <= 1e-9 * scale * size, axis=0)
+            out = np.zeros(n, dtype=bool)
+            if finite.any():
+                out[finite] = np.linalg.eigvals(A[finite]).real.max(axis=1) < 0
+        return out & root & finite
+
+    def _newton(self, columns: list, states: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Batched Newton on the rates from ``states``: ``(states, converged)``, NaN where not."""
+        states = np.array(states, dtype=np.float64)
         converged = np.zeros(n, dtype=bool)
         for _ in range(NEWTON_MAX_ITERATIONS):
             every = columns + list(states)
