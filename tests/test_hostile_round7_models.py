@@ -559,3 +559,15 @@ def test_an_fe_brake_with_a_two_root_law_uses_the_root_where_the_law_relaxes_as_
                            atol=1e-12)
     expected = 0.13192754432573528 if sign == "-" else -0.18585533
     assert fe_ev.max_real(p) == pytest.approx([expected] * 2, abs=1e-8)
+
+
+@pytest.mark.parametrize("sign, root", [("", 0.3), ("-", 0.5)])
+def test_simulate_starts_a_two_root_law_where_it_relaxes(tmp_path, sign, root):
+    """`modelgen simulate` starts every state at its steady state for the first input: with
+    mu' = +alpha (mu - 0.3)(mu - 0.5) Newton found 0.5, an equilibrium the law leaves at the
+    least disturbance (d mu'/d mu = +0.2 alpha), and the trace sat there. Now the root where
+    the law relaxes, in either sign; the trace stays at it (an exact steady state)."""
+    law = tmp_path / "tworoot.toml"
+    law.write_text(TWO_ROOT_LAW.format(rate=f"{sign}alpha*(mu - mu_a)*(mu - mu_b)"))
+    out = modelgen.simulate_law(str(law), {"time": [0.0, 1.0, 2.0], "v_r": [1.0, 1.0, 1.0]})
+    assert np.allclose(out["mu"], root, rtol=1e-12, atol=0)

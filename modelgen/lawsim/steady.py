@@ -12,8 +12,10 @@ Three methods, tried in turn until one converges (the one used is reported):
    ``f(x) - (1 - s) f(x_guess) = 0``, s = 0 → 1 (Newton corrector, secant predictor,
    step halved on failure, down to 1e-9).
 
-A solution is accepted when a final Newton step changes no state by more than 1e-11 of its
-magnitude, every rate is finite and the free states' Jacobian there is conditioned (the
+A root where the law's own dynamics grow (an eigenvalue of the free states' Jacobian with a
+positive real part) is replaced by one where they relax, found by Newton from further starts,
+when there is one. A solution is accepted when a final Newton step changes no state by more
+than 1e-11 of its magnitude, every rate is finite and the free states' Jacobian there is conditioned (the
 root rule below); a converged point with a singular Jacobian (a steady state that is not
 determined, or an asymptote) raises :class:`NoSteadyState` with the reason.
 
@@ -150,6 +152,29 @@ def _continuation(P, z):
     return z, True
 
 
+#: Newton's further starts when the steady state found is one where the law grows on its own
+OTHER_STARTS = (1.0, 0.5, 0.1, 10.0, 0.0)
+
+
+def _grows(P, z) -> bool:
+    """Whether the law's own dynamics grow at the root ``z``: an eigenvalue of the free states'
+    Jacobian with a positive real part (an equilibrium the law leaves at the least disturbance)."""
+    J = P.J(z)
+    return bool(J.size and np.all(np.isfinite(J)) and np.linalg.eigvals(J).real.max() > 0)
+
+
+def _relaxing(P, z) -> np.ndarray:
+    """A root where the law relaxes, by Newton from multiples of ``z`` and a few constants; ``z``
+    when there is none (``mu' = alpha (mu - 0.3)(mu - 0.5)`` started at 0.5, which it leaves at
+    the least disturbance, instead of 0.3)."""
+    starts = [f * z for f in (0.5, 1.5, 2.0, -1.0)] + [np.full_like(z, v) for v in OTHER_STARTS]
+    for start in starts:
+        other, ok = _newton(P, start)
+        if ok and not _grows(P, other) and equilibrated_condition(P.J(other)[None])[0] < ROOT_CONDITION_LIMIT:
+            return other
+    return z
+
+
 def steady_state(rates, jacobian, guess, fixed: dict | None = None) -> tuple[np.ndarray, str]:
     """Steady states ``x`` (n,) with ``rates(x)[free] = 0`` and the method that found them.
 
@@ -169,7 +194,7 @@ def steady_state(rates, jacobian, guess, fixed: dict | None = None) -> tuple[np.
         if ok:
             condition = float(equilibrated_condition(P.J(z)[None])[0])
             if condition < ROOT_CONDITION_LIMIT:
-                return P.full(z), name
+                return P.full(_relaxing(P, z) if _grows(P, z) else z), name
             # the evaluators' root rule (is_root_batch): a Newton that converges on a singular
             # Jacobian has found a point of a continuum (or an asymptote), not the steady state
             raise NoSteadyState(f"{name} reached |rate| {_norm(P.f(z)):.3g} where the Jacobian's equilibrated "
