@@ -211,15 +211,20 @@ def test_condition_number_at_an_exactly_singular_p():
 
 
 def test_a_region_without_eigenvalues_is_not_called_stable(tmp_path, capsys):
-    """1.6-3.2 kHz holds no mode of the pair's model (all below 470 Hz), also at mu = 0.5 where
-    it flutters: the verdict was 'stable' with 0 eigenvalues, exit 0."""
+    """1.6-3.2 kHz holds no mode of the pair's model (all below 470 Hz): the verdict was
+    'stable' with 0 eigenvalues, exit 0. At mu = 0.5 it flutters below the band: the dense
+    path, which has every eigenvalue, reports that growing mode (tests/test_hostile_round7_models.py)."""
     path = write_pair(tmp_path, 10)
     for mu in ("0.2", "0.5"):
         status = main(["cea", str(path), "--set", f"mu={mu}", "--region", "-100", "100", "10000", "20000"])
         captured = capsys.readouterr()
+        assert "stable (" not in captured.out
+        if mu == "0.5":
+            assert status == 0 and "verdict: flutter" in captured.out
+            continue
         assert status == 1
         assert "verdict: not determined (no eigenvalue in the region)" in captured.out
-        assert "stable (" not in captured.out and "holds no eigenvalue" in captured.err
+        assert "holds no eigenvalue" in captured.err
 
 
 def test_reduced_model_reports_the_root_right_of_the_region(tmp_path):

@@ -571,3 +571,28 @@ def test_simulate_starts_a_two_root_law_where_it_relaxes(tmp_path, sign, root):
     law.write_text(TWO_ROOT_LAW.format(rate=f"{sign}alpha*(mu - mu_a)*(mu - mu_b)"))
     out = modelgen.simulate_law(str(law), {"time": [0.0, 1.0, 2.0], "v_r": [1.0, 1.0, 1.0]})
     assert np.allclose(out["mu"], root, rtol=1e-12, atol=0)
+
+
+def test_a_growing_mode_outside_the_band_is_reported_on_the_dense_path(tmp_path, capsys):
+    """K1 with k11 = -30: a real eigenvalue +5.4496 1/s (numpy; a static divergence at 0 Hz).
+    With the band 1..100 rad/s `cea` said 'verdict: stable' and max Re -0.0467: the dense solve
+    had every eigenvalue and dropped the divergence for its Im. Likewise a flutter at 4.35
+    rad/s below a band from 6 rad/s. Now growing modes are reported wherever their Im lies."""
+    path = _own_fe(tmp_path)
+    (tmp_path / "K1.mtx").write_text((tmp_path / "K1.mtx").read_text().replace("1 1 30", "1 1 -30"))
+    K1 = OWN_K1.copy()
+    K1[0, 0] = -30
+    D, K = OWN_D1 + 2.0 * OWN_G, K1 + 0.3 * 18.0 * OWN_KR
+    A = np.block([[np.zeros((3, 3)), np.eye(3)], [-np.linalg.solve(OWN_M, K), -np.linalg.solve(OWN_M, D)]])
+    expected = sl.eigvals(A).real.max()
+    assert expected == pytest.approx(5.44958429, abs=1e-7)
+    ev = modelgen.load_model(path).evaluator()
+    assert ev.max_real({"mu": [0.3]}, region=(-100, 100, 1, 100))[0] == pytest.approx(expected, rel=1e-12)
+    assert main(["cea", str(path), "--set", "mu=0.3", "--region", "-100", "100", "1", "100"]) == 0
+    assert "verdict: divergence" in capsys.readouterr().out
+    (tmp_path / "K1.mtx").write_text((tmp_path / "K1.mtx").read_text().replace("1 1 -30", "1 1 30"))
+    flutter = _own_eigenvalues(0.9)
+    top = flutter[np.argmax(flutter.real)]
+    assert top.real > 0.1 and abs(top.imag) < 6
+    ev = modelgen.load_model(path).evaluator()
+    assert ev.max_real({"mu": [0.9]}, region=(-100, 100, 6, 100))[0] == pytest.approx(top.real, rel=1e-10)

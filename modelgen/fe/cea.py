@@ -331,6 +331,8 @@ def solve_region(M, D, K, region, options: CEAOptions | None = None, vectors: bo
     result.shifts = gamma * result.shifts
     result.radii = gamma * result.radii
     keep = in_region(result.eigenvalues, open_right(region))   # the scaling's rounding at the edges
+    if result.method == "dense":   # every eigenvalue is known: a growing one is reported wherever its Im lies
+        keep |= _growing(result.eigenvalues) & ~(result.eigenvalues.real <= result.tolerances)
     if not keep.all():
         result.eigenvalues, result.residuals, result.tolerances = (a[keep] for a in (
             result.eigenvalues, result.residuals, result.tolerances))
@@ -458,6 +460,7 @@ def _dense(pencil: _Pencil, region, options: CEAOptions) -> CEAResult:
         lam = np.where(finite, alpha / np.where(finite, beta, 1.0), np.inf)
     keep = finite & _in_cover(np.where(finite, lam, 0), upper_cover(region))
     keep |= finite & _in_cover(np.where(finite, np.conj(lam), 0), upper_cover(region))
+    keep |= finite & _growing(lam)     # a growing mode outside the Im band: the dense path has it (reported)
     # QZ of the real pencil returns each complex pair as exact conjugates: keep the member in
     # Im > 0 and no merge (two eigenvalues of QZ are never copies: a defective double eigenvalue,
     # e.g. an undamped rigid-body mode or coalescing modes at a flutter boundary, has two of them
@@ -856,6 +859,13 @@ def _merge(parts):
     return lam[keep], X[:, keep], eta[keep], np.array(copies, dtype=complex)
 
 
+def _growing(lam: np.ndarray) -> np.ndarray:
+    """Eigenvalues whose real part is positive beyond round-off (1e-10 |λ|): a growing mode,
+    which the dense path reports wherever its Im lies (a divergence at 0 Hz below a band that
+    starts above it was left out, and the brake read stable)."""
+    return lam.real > 1e-10 * np.abs(lam)
+
+
 def _mirror(lam, X, eta, region):
     """Eigenvalues of ``region`` from those found in ``Im >= 0``: each λ and conj(λ), a
     real one (Im exactly 0, see :func:`_realified`) once."""
@@ -864,4 +874,6 @@ def _mirror(lam, X, eta, region):
     all_X = np.concatenate([X, np.conj(X[:, mirrored])], axis=1)
     all_eta = np.concatenate([eta, eta[mirrored]])
     inside = in_region(all_lam, region)
+    # a growing mode the band does not hold is reported once, with Im >= 0 (dense path)
+    inside |= _growing(all_lam) & (all_lam.imag >= 0) & ~in_region(np.conj(all_lam), region)
     return all_lam[inside], all_X[:, inside], all_eta[inside]
