@@ -21,7 +21,8 @@ from .parameters import broadcast
 #: (:meth:`Evaluator.neutral`)
 NEUTRAL_ULPS = 1000.0
 NEUTRAL = ("marginal: max Re {value:.3g} 1/s is within the eigenvalues' round-off ({tol:.3g} 1/s) of 0: no mode "
-           "grows, counted stable (its stability rests on damping the model does not have)")
+           "grows, counted stable (its stability rests on damping the model does not have, or it is a rigid-body "
+           "mode at 0)")
 
 
 class Evaluator(abc.ABC):

@@ -209,8 +209,8 @@ class _EvaluatorStep:
                         "(enters as minus the bound)",
                 "sentence": (f"{count(k, 'application')} counted stable {plural(k, 'is')} only "
                              "marginally stable: the least damped eigenvalue lies on the imaginary axis within "
-                             "round-off (an undamped structure below its flutter boundary), so no mode grows, but the "
-                             "verdict rests on damping the model does not have")}
+                             "round-off (an undamped structure below its flutter boundary, or a rigid-body mode at "
+                             "0), so no mode grows, but the verdict rests on damping the model does not have")}
 
     def marginal_entry(self, records) -> dict:
         """``{"marginal": marginal_summary(records)}`` for the model's summary, ``{}`` when none
