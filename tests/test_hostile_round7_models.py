@@ -596,3 +596,22 @@ def test_a_growing_mode_outside_the_band_is_reported_on_the_dense_path(tmp_path,
     assert top.real > 0.1 and abs(top.imag) < 6
     ev = modelgen.load_model(path).evaluator()
     assert ev.max_real({"mu": [0.9]}, region=(-100, 100, 6, 100))[0] == pytest.approx(top.real, rel=1e-10)
+
+
+@pytest.mark.parametrize("scale", [1e-20, 1e-12])
+def test_a_heavily_damped_fe_brake_keeps_its_slow_flutter_pair(tmp_path, scale):
+    """M = scale * M1 with D and K unchanged: ||D||^2 >> ||K|| ||M||, the eigenvalues split into
+    fast ones near -||D||/||M|| and slow ones near the M -> 0 limit, the eigenvalues of
+    -D^-1 K (numpy): -455.58 and a flutter pair +21.637 +- 68.589i at mu = 1.5, kc = 40. With
+    one eigenvalue scale sqrt(||K||/||M||) the dense solve lost the pair (rejected by its
+    residual) and said 'stable', max Re -455.6. Now both tropical scales ||K||/||D||, ||D||/||M||."""
+    path = _own_fe(tmp_path)
+    mech = tmp_path / "mech.toml"
+    mech.write_text(mech.read_text().replace('M = "M1"', f'M = "{scale!r}*M1"')
+                    .replace("region = [-100.0, 100.0, -100.0, 100.0]", "region = [-1000.0, 1000.0, -1000.0, 1000.0]"))
+    slow = np.linalg.eigvals(-np.linalg.solve(OWN_D1 + 2.0 * OWN_G, OWN_K1 + 1.5 * 40.0 * OWN_KR))
+    ev = modelgen.load_model(path).evaluator()
+    p = {"mu": [1.5], "kc": [40.0]}
+    lam = np.sort_complex(ev.eigenvalues(p)[0])
+    assert lam.size == 3 and np.allclose(lam, np.sort_complex(slow), rtol=1e-8)
+    assert ev.max_real(p)[0] == pytest.approx(21.63705691, rel=1e-8) and not ev.is_stable(p)[0]

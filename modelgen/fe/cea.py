@@ -224,11 +224,19 @@ def equilibration(M, D, K) -> tuple[np.ndarray, float]:
     (1/s; module doc): ``S M S`` with ``S = diag(s)`` is the same for every choice of units
     of the DOFs."""
     M, D, K = (sp.csr_matrix(X) for X in (M, D, K))
-    dm, dd, dk = (np.abs(X.diagonal()) for X in (M, D, K))
+    dm, dk = (np.abs(X.diagonal()) for X in (M, K))
     both = (dm > 0) & (dk > 0)
     gamma = float(np.sqrt(np.median(dk[both] / dm[both]))) if both.any() else 1.0
     if not np.isfinite(gamma) or gamma <= 0:
         gamma = 1.0
+    return congruence(M, D, K, gamma), gamma
+
+
+def congruence(M, D, K, gamma: float) -> np.ndarray:
+    """The diagonal congruence scaling ``s`` (n,) of the QEP for the eigenvalue scale ``gamma``
+    (:func:`equilibration`)."""
+    M, D, K = (sp.csr_matrix(X) for X in (M, D, K))
+    dm, dd, dk = (np.abs(X.diagonal()) for X in (M, D, K))
     with np.errstate(all="ignore"):
         w = dk + gamma * dd + gamma * gamma * dm
         s = np.where((w > 0) & np.isfinite(w), 1.0 / np.sqrt(w), 0.0)
@@ -245,7 +253,7 @@ def equilibration(M, D, K) -> tuple[np.ndarray, float]:
             if not rest.size:
                 break
         s[rest] = 1.0
-    return s, gamma
+    return s
 
 
 class _Pencil:
@@ -314,6 +322,51 @@ def solve_region(M, D, K, region, options: CEAOptions | None = None, vectors: bo
     started = time.perf_counter()
     region = tuple(float(v) for v in region)
     s, gamma = equilibration(M, D, K)
+    split = _damping_split(M, D, K) if 2 * M.shape[0] <= options.dense_below else None
+    if split is not None:
+        return _split_solve(M, D, K, region, options, vectors, accuracy, split, started)
+    return _solve_scaled(M, D, K, region, options, vectors, executor, accuracy, s, gamma, started)
+
+
+#: ``‖D‖² / (‖K‖ ‖M‖)`` beyond which a QEP is heavily damped: its eigenvalues split into a large
+#: group near ``‖D‖/‖M‖`` and a small one near ``‖K‖/‖D‖``, which one eigenvalue scale cannot
+#: both resolve (Fan, Lin, Van Dooren 2004; Gaubert, Sharify 2009: tropical scaling)
+HEAVY_DAMPING = 1e4
+
+
+def _damping_split(M, D, K) -> tuple[float, float] | None:
+    """``(γ-, γ+)``, the tropical eigenvalue scales ``‖K‖/‖D‖`` and ``‖D‖/‖M‖`` of a heavily
+    damped QEP (:data:`HEAVY_DAMPING`), else None."""
+    nm, nd, nk = (float(sla.norm(sp.csr_matrix(X))) if sp.csr_matrix(X).nnz else 0.0 for X in (M, D, K))
+    if not (nm > 0 and nd > 0 and nk > 0) or not nd * nd > HEAVY_DAMPING * nm * nk:
+        return None
+    return nk / nd, nd / nm
+
+
+def _split_solve(M, D, K, region, options, vectors, accuracy, split, started) -> CEAResult:
+    """The dense solve of a heavily damped QEP at both tropical scales: the eigenvalues below
+    ``sqrt(γ- γ+)`` from the solve scaled by γ-, the others from the one scaled by γ+ (one
+    scale lost the small ones: M = 1e-20 M1 dropped a flutter pair at +21.6 1/s and said
+    'stable')."""
+    low, high = split
+    parts = [_solve_scaled(M, D, K, region, options, vectors, None, accuracy, congruence(M, D, K, g), g, started)
+             for g in (low, high)]
+    boundary = np.sqrt(low * high)
+    masks = [np.abs(parts[0].eigenvalues) < boundary, np.abs(parts[1].eigenvalues) >= boundary]
+    pick = lambda name: np.concatenate([getattr(r, name)[..., m] for r, m in zip(parts, masks)], axis=-1)  # noqa: E731
+    lam = pick("eigenvalues")
+    order = sort_descending(lam)
+    result = CEAResult(lam[order], pick("residuals")[order], pick("vectors")[:, order] if vectors else None,
+                       None, method="dense", rejected=sum(r.rejected for r in parts),
+                       tolerances=pick("tolerances")[order])
+    if vectors and all(r.found is not None for r in parts):
+        result.found = np.concatenate([r.found for r in parts], axis=1)
+    result.seconds = time.perf_counter() - started
+    return result
+
+
+def _solve_scaled(M, D, K, region, options, vectors, executor, accuracy, s, gamma, started) -> CEAResult:
+    """:func:`solve_region` at the congruence scaling ``s`` and eigenvalue scale ``gamma``."""
     S = sp.diags(s)
     # λ = γ μ: the scaled QEP in μ has |K̂_ii| + |D̂_ii| + |M̂_ii| = 1 (well-scaled linearisation)
     pencil = _Pencil(*(c * (S @ sp.csr_matrix(X) @ S) for c, X in ((gamma * gamma, M), (gamma, D), (1.0, K))))
