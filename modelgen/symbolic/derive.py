@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
 import sympy as sp
 
 from . import expressions
@@ -484,10 +485,12 @@ class _Derivation:
         """The closed-form steady state (and its chain), or Newton's start without one."""
         to_eq, mad = self.to_eq, self.mad
         equation_keys = [self.where.of(u) for u in mad]
-        solution, chain, self.notes, extra, self.polynomial = _solve_equilibrium(
+        solution, chain, self.notes, extra, self.polynomial, gauges = _solve_equilibrium(
             self.equations, list(mad), self.defaults, self.conditions, to_eq, self.spec, self.coords,
-            _contact_coords(self.contact, self.coords, self.velocities), equation_keys)
+            _contact_coords(self.contact, self.coords, self.velocities), equation_keys, self.rigid, self.relaxes)
         self.residual = sp.Matrix(self.equations).subs(to_eq)
+        for unknown, row in gauges:  # Newton's residual: the equation that fell away fixes the gauge
+            self.residual[row, 0] = to_eq[unknown]
         if solution is not None:
             self.chain = [(to_eq[u], _tidy(value.subs(to_eq))) for u, value in chain]
             equilibrium = {}
@@ -500,10 +503,55 @@ class _Derivation:
             self.chain = []
             frictionless = _frictionless(self.mech, self.mech_expr, self.contact, self.positive, self.back,
                                          self.placeholder, self.at_rest, to_eq)
-            self.guess, self.steady_defaults = _default_guess(self.spec, self.where, self.residual, self.eq_syms,
-                                                              self.at_defaults, len(self.coords) + len(self.algebraic),
-                                                              frictionless, self.fstates)
+            back = {s: u for u, s in to_eq.items()}
+            self.guess, self.steady_defaults = _default_guess(
+                self.spec, self.where, self.residual, self.eq_syms, self.at_defaults,
+                len(self.coords) + len(self.algebraic), frictionless, self.fstates,
+                lambda root: self.relaxes({back[s]: v for s, v in root.items()}))
         self.validity = self.conditions + extra
+
+    def relaxes(self, values: dict) -> bool:
+        """Whether the friction law's own dynamics relax at a steady state ``values`` (MAD
+        symbol -> value at the defaults): every eigenvalue of d(rates)/d(states) at fixed
+        inputs has a negative real part (True for a law without states)."""
+        if not self.fstates:
+            return True
+        J = sp.Matrix(self.rates_a).jacobian(self.fstates).subs(self.at_rest)
+        try:
+            J = np.array(J.xreplace({**self.at_defaults, **{k: sp.Float(v) for k, v in values.items()}}).evalf(),
+                         dtype=complex)
+        except (TypeError, ValueError):
+            return True   # not a number there: no preference
+        return bool(np.all(np.isfinite(J)) and np.linalg.eigvals(J).real.max() < 0)
+
+    def rigid(self, unknown, order) -> bool:
+        """Whether ``unknown``, which no steady-state equation fixes, is a **rigid-body
+        coordinate**: a coordinate along whose steady family (the unknowns eliminated so far
+        moving with it by constant amounts, no algebraic coordinate or law state moving)
+        nothing of the model changes — no force, residual, rate, contact quantity, mass,
+        coefficient or validity condition. Its steady position is then a choice (0) and its
+        mode has eigenvalue 0 (marginal, as an FE model's rigid-body mode); otherwise the
+        steady state is not determined and the model is refused."""
+        if unknown not in self.coords:
+            return False
+        family = {unknown: unknown}
+        for eliminated, value in reversed(order):
+            family[eliminated] = value.subs(family)
+        direction = {}
+        for symbol, value in family.items():
+            step = _tidy(sp.diff(value, unknown))
+            if step.free_symbols & set(self.mad):
+                return False  # the family is not a translation
+            if step != 0:
+                direction[symbol] = step
+        if set(direction) - set(self.coords):
+            return False
+        at_eq = {c: self.to_eq[c] for c in direction}
+        exprs = [*self.forces_a, *self.residuals_a, *self.rates_a, *self.contact.values(), *self.masses,
+                 self.coefficient]
+        shifted = [(e, direction) for e in exprs] + \
+                  [(cond, {at_eq[c]: n for c, n in direction.items()}) for _, cond in self.conditions]
+        return all(_tidy(sum(sp.diff(e, x) * n for x, n in d.items())) == 0 for e, d in shifted)
 
     # ------------------------------------------------------------------ linearisation
 
@@ -732,15 +780,22 @@ def _mad_matrices(masses, forces, residuals, rates, coords, velocities, algebrai
 # --------------------------------------------------------------------------- equilibrium
 
 
-def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, coords, avoid, keys):
+def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, coords, avoid, keys, rigid=None,
+                       relaxes=None):
     """Closed-form steady state by eliminating linear unknowns, then one polynomial of degree <= 2.
 
-    Returns ``(solution, chain, notes, extra_validity)``: ``solution`` maps every unknown
-    to an expression in the parameters (None -> numeric fallback); ``chain`` is the same
-    solution as ordered steps ``(unknown, expr in params and earlier unknowns)``.
+    Returns ``(solution, chain, notes, extra_validity, polynomial, gauges)``: ``solution``
+    maps every unknown to an expression in the parameters (None -> numeric fallback);
+    ``chain`` is the same solution as ordered steps ``(unknown, expr in params and earlier
+    unknowns)``; ``gauges`` the rigid-body coordinates held at 0 (:func:`_eliminate_linear`);
+    ``relaxes(values)`` whether the law's own dynamics relax at a root (:func:`_choose_branch`).
     """
     notes: list[str] = []
-    order, remaining, pending = _eliminate_linear(equations, unknowns, avoid, keys, to_eq)
+    order, remaining, pending, gauges, pending_keys = _eliminate_linear(equations, unknowns, avoid, keys, to_eq,
+                                                                        rigid)
+    notes += [f"{to_eq.get(u, u)} = 0: {u} is a rigid-body coordinate (the model does not depend on its "
+              "position, so its steady position is a choice; its mode has eigenvalue 0, marginal)"
+              for u, _ in gauges]
     roots: list = [None]
     owners: list = [None]
     if not remaining and not pending:
@@ -750,7 +805,7 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
         notes += [note] if note else []
     if not roots:
         notes.append("no closed form: the steady state is found by Newton iteration on the residual")
-        return None, None, notes, [], None
+        return None, None, notes, [], None, gauges
 
     solutions, chains = [], []
     for root in roots:
@@ -760,7 +815,8 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
             solution[unknown] = value.subs(solution)
         solutions.append(solution)
         chains.append(chain)
-    index, why = _choose_branch(solutions, defaults, conditions, to_eq, equations, spec, coords)
+    index, why = _choose_branch(solutions, defaults, conditions, to_eq, equations, spec, coords, relaxes,
+                                pending_keys[0] if pending_keys else None)
     if why:
         notes.append(why)
     chosen = solutions[index]
@@ -769,37 +825,63 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
     if roots[index] is not None:
         u = roots[index][0]
         polynomial = (to_eq[u], [_tidy(c.subs(to_eq)) for c in sp.Poly(owners[index], u).all_coeffs()])
-    return chosen, chains[index], notes, extra, polynomial
+    return chosen, chains[index], notes, extra, polynomial, gauges
 
 
-def _eliminate_linear(equations, unknowns, avoid, keys, to_eq):
+def _eliminate_linear(equations, unknowns, avoid, keys, to_eq, rigid=None):
     """Eliminate unknowns that appear linearly, one equation at a time.
 
-    Returns ``(order, remaining, pending)``: ``order`` the eliminated ``(unknown, expression
-    in the unknowns still remaining)`` in elimination order, the unknowns left and the
-    equations left (numerators, none identically zero). ``keys``: (file, key) of each
-    equation's source, for the one-line error when an equation fixes no unknown or an
-    unknown is fixed by no equation (:func:`_check_determined`).
+    Returns ``(order, remaining, pending, gauges, keys)``: ``order`` the eliminated ``(unknown,
+    expression in the unknowns still remaining)`` in elimination order, the unknowns left,
+    the equations left (numerators, none identically zero) and ``gauges``: ``(unknown,
+    row)`` of each rigid-body coordinate held at 0 and the index of the equation that
+    became identically zero in its place (:func:`_undetermined`), and the keys of the
+    equations left. ``keys``: (file, key) of
+    each equation's source, for the one-line error when an equation fixes no unknown or an
+    unknown is fixed by no equation (:func:`_check_determined`). ``rigid(unknown, order)``
+    says whether an unknown no equation fixes is a rigid-body coordinate (the model does
+    not depend on its position); without it such an unknown is an error.
     """
     order: list[tuple] = []
     remaining = list(unknowns)
-    pending = [sp.numer(sp.together(e)) for e in equations]
     unknown_keys = dict(zip(unknowns, keys))
-    keys = [key for key, e in zip(keys, pending) if e != 0]
-    pending = [e for e in pending if e != 0]
-    _check_determined(pending, keys, remaining, to_eq, unknown_keys)
+    dropped: list[int] = []
+    # (equation numerator, its key, its row in the residual)
+    pending = _nonzero([(sp.numer(sp.together(e)), key, row) for row, (e, key) in enumerate(zip(equations, keys))],
+                       dropped, lambda e: e != 0)
+    gauges: list[tuple] = []
     while True:
-        pick = _linear_pick(pending, remaining, avoid)
+        _undetermined([e for e, _, _ in pending], [k for _, k, _ in pending], remaining, to_eq, unknown_keys,
+                      order, rigid, gauges, dropped)
+        pick = _linear_pick([e for e, _, _ in pending], remaining, avoid)
         if pick is None:
-            return order, remaining, pending
+            return order, remaining, [e for e, _, _ in pending], gauges, [k for _, k, _ in pending]
         index, unknown, value = pick
         order.append((unknown, value))
         remaining.remove(unknown)
-        pending = [sp.numer(sp.together(e.subs(unknown, value))) for k, e in enumerate(pending) if k != index]
-        keys = [key for k, key in enumerate(keys) if k != index]
-        keys = [key for key, e in zip(keys, pending) if _tidy(e) != 0]
-        pending = [e for e in pending if _tidy(e) != 0]
-        _check_determined(pending, keys, remaining, to_eq, unknown_keys)
+        pending = _nonzero([(sp.numer(sp.together(e.subs(unknown, value))), key, row)
+                            for k, (e, key, row) in enumerate(pending) if k != index], dropped,
+                           lambda e: _tidy(e) != 0)
+
+
+def _nonzero(pending: list, dropped: list, nonzero) -> list:
+    """The ``(equation, key, row)`` entries whose equation is ``nonzero``; the rows of the
+    others (equations that became identically zero) are appended to ``dropped``."""
+    dropped += [row for e, _, row in pending if not nonzero(e)]
+    return [entry for entry in pending if nonzero(entry[0])]
+
+
+def _undetermined(pending, keys, remaining, to_eq, unknown_keys, order, rigid, gauges, dropped) -> None:
+    """:func:`_check_determined`, with an unknown that no equation fixes held at 0 when it is
+    a rigid-body coordinate (``rigid``) and an equation fell away in its place: appended to
+    ``order`` as ``(unknown, 0)`` and to ``gauges`` as ``(unknown, row)``."""
+    free = [u for u in remaining if not any(e.has(u) for e in pending)]
+    for unknown in free:
+        if rigid is not None and len(dropped) > len(gauges) and rigid(unknown, order):
+            gauges.append((unknown, dropped[len(gauges)]))
+            order.append((unknown, sp.Integer(0)))
+            remaining.remove(unknown)
+    _check_determined(pending, keys, remaining, to_eq, unknown_keys)
 
 
 def _low_degree_roots(pending, remaining, to_eq):
@@ -911,22 +993,45 @@ def _sqrt_args(solution: dict) -> list:
     return args
 
 
-def _choose_branch(solutions, defaults, conditions, to_eq, equations, spec, coords):
+def _choose_branch(solutions, defaults, conditions, to_eq, equations, spec, coords, relaxes=None, where=None):
     """Index of the solution that is real, solves the equations and meets every validity
-    condition at the default parameters (ties: the one closest to the unloaded position)."""
+    condition at the default parameters; among several, one where the friction law's own
+    dynamics relax (``relaxes(values)``: every eigenvalue of d(rates)/d(states) at fixed inputs
+    has a negative real part — a root where the law grows on its own is no operating point a
+    brake stays at), then the one closest to the unloaded position. None valid: one line naming
+    ``where`` (the equation the roots come from) and why each root fails."""
     if len(solutions) == 1:
         return 0, ""
-    scored = []
+    scored, failed = [], []
     for index, solution in enumerate(solutions):
         values = _real_values(solution, defaults)
         if values is None or not _branch_valid(values, defaults, conditions, to_eq, equations):
+            failed.append(_branch_failure(values, defaults, conditions, to_eq))
             continue
-        scored.append((sum(values[c] ** 2 for c in coords), index))
+        grows = int(relaxes is not None and not relaxes(values))
+        scored.append((grows, sum(values[c] ** 2 for c in coords), index))
     if not scored:
-        raise ModelFileError(f"none of the {len(solutions)} steady-state branches satisfies the validity "
-                             "conditions at the default parameters", source=str(spec.path))
+        why = "; ".join(f"root {i + 1}: {text}" for i, text in enumerate(failed))
+        message = (f"none of the {len(solutions)} steady-state branches is real and satisfies the validity "
+                   f"conditions at the default parameters ({why}): the model has no steady state there")
+        raise _fail(where, message) if where else ModelFileError(message, source=str(spec.path))
     scored.sort()
-    return scored[0][1], _branch_why(len(solutions), conditions, len(scored))
+    return scored[0][-1], _branch_why(len(solutions), conditions, len(scored),
+                                      sum(1 for grows, _, _ in scored if not grows))
+
+
+def _branch_failure(values, defaults: dict, conditions, to_eq: dict) -> str:
+    """Why a root is not a steady state at the defaults, in words."""
+    if values is None:
+        return "complex or not finite"
+    at = {to_eq[u]: v for u, v in values.items()}
+    for reason, cond in conditions:
+        try:
+            if float(cond.subs(defaults).subs(at)) <= 0:
+                return reason
+        except (TypeError, ValueError):
+            continue
+    return "does not solve the equations"
 
 
 def _real_values(solution: dict, defaults: dict) -> dict | None:
@@ -954,12 +1059,16 @@ def _branch_valid(values: dict, defaults: dict, conditions, to_eq: dict, equatio
                    for _, cond in conditions)
 
 
-def _branch_why(n_solutions: int, conditions, n_valid: int) -> str:
-    """The sentence saying how the branch was chosen among ``n_solutions`` roots."""
+def _branch_why(n_solutions: int, conditions, n_valid: int, n_relaxing: int | None = None) -> str:
+    """The sentence saying how the branch was chosen among ``n_solutions`` roots
+    (``n_relaxing`` of the ``n_valid`` valid ones where the law's own dynamics relax)."""
     reasons = "; ".join(reason for reason, _ in conditions)
     why = (f"{n_solutions} roots; the branch used is the one that is real and valid at the default "
            f"parameters (excluded: {reasons})")
-    if n_valid > 1:
+    if n_valid > 1 and n_relaxing is not None and 0 < n_relaxing < n_valid:
+        why += (f"; several are valid there, {n_relaxing} where the friction law's own dynamics relax (the others "
+                "grow on their own: no operating point): of those, the one closest to the unloaded position is used")
+    elif n_valid > 1:
         why += "; several are valid there: the one closest to the unloaded position is used"
     return why
 
@@ -974,17 +1083,18 @@ def _frictionless(mech, mech_expr, contact, positive, back, placeholder, at_rest
 
 
 def _default_guess(spec, where, residual, eq_syms, at_defaults, n_mechanics, frictionless,
-                   fstates) -> tuple[dict, dict]:
+                   fstates, relaxes=None) -> tuple[dict, dict]:
     """Newton's start for every parameter set: the residual's linearisation at zero where
-    Newton converges from it at the defaults, else the steady state at the defaults found
-    from the model's operating point (:mod:`.steady_start`). A model whose steady state is
+    Newton converges from it at the defaults (to a root where the law relaxes, ``relaxes``),
+    else the steady state at the defaults found from the model's operating point
+    (:mod:`.steady_start`). A model whose steady state is
     not finite at its defaults is refused here, at load, naming the law's rate (or
     coefficient). Returns ``(guess, steady state at the defaults {symbol: float})``."""
     from .steady_start import default_steady_state
 
     linear = _linear_guess(residual, eq_syms)
     found, why, from_linear = default_steady_state(residual, eq_syms, at_defaults, linear, n_mechanics,
-                                                   frictionless)
+                                                   frictionless, relaxes)
     if found is None:
         key = where.of(fstates[0]) if fstates else (where.law, "law.coefficient")
         raise _fail(key, why)
