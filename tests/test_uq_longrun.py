@@ -230,6 +230,24 @@ def test_blocked_kalman_filter_equals_the_reference_filter():
     assert np.ptp(ref) > 1.0                  # the grid's models are told apart
 
 
+def test_compiled_filter_steps_give_the_numpy_filters_numbers_to_the_last_bit():
+    """The compiled steps of the REML filter (csrc/mg_reml.c) against its NumPy steps on the
+    full default grid, a record that is not a multiple of the filter block: the same
+    operations in the same order, so the same bits (a compiler is required here)."""
+    rng = np.random.default_rng(17)
+    n = 83
+    X = np.column_stack([np.ones(n), rng.standard_normal((n, 4))])
+    u = signal.lfilter([1.0], [1.0, -0.9], rng.standard_normal(n)) + X[:, 2]
+    grid = longrun.model_grid(n)
+    unique, _ = longrun.distinct_models(*grid.T)
+    assert longrun._filter_kernel() is not None
+    got = longrun._reml_filter(u, X, *unique.T)
+    numpy = longrun._reml_filter(u, X, *unique.T, compiled=False)
+    np.testing.assert_array_equal(got[0], numpy[0])
+    np.testing.assert_array_equal(got[1], numpy[1])
+    assert np.ptp(got[0]) > 1.0
+
+
 def test_models_differing_only_in_an_absent_components_memory_are_one_model():
     """The deduplicated grid gives every model exactly what filtering it alone gives, and the
     batched finite-n variance equals the direct one."""

@@ -277,8 +277,33 @@ def _restricted(C: np.ndarray, logdet: np.ndarray, n: int):
     return -0.5 * (logdet + logdet_x + (n - k) * np.log(rss / (n - k))), rss / (n - k)
 
 
-def _reml_filter(u: np.ndarray, X: np.ndarray, tau_short, share_short, tau_long, share_long):
-    """:func:`reml_loglik` for the given models (no deduplication)."""
+@lru_cache(maxsize=1)
+def _filter_kernel():
+    """The compiled steps of :func:`_reml_filter` (``csrc/mg_reml.c``), or None without a C compiler."""
+    import ctypes
+
+    from .. import paths
+    from ..codegen.build import load_checked
+
+    csrc = paths.csrc_dir()
+    try:
+        _, _, fns = load_checked("mg_reml", [csrc / "mg_reml.c"], [csrc],
+                                 {"mg_reml_steps": [ctypes.c_long] * 5 + [ctypes.c_void_p] * 7})
+    except Exception:  # noqa: BLE001 - no usable compiler: the same steps in NumPy
+        return None
+    return fns["mg_reml_steps"]
+
+
+def _reml_filter(u: np.ndarray, X: np.ndarray, tau_short, share_short, tau_long, share_long,
+                 compiled: bool = True):
+    """:func:`reml_loglik` for the given models (no deduplication): the filter's steps by the
+    compiled kernel (``csrc/mg_reml.c``, the same operations in the same order: the same
+    numbers; the statistics stage's largest cost, 0.15 of its 0.23 s per model in NumPy), a
+    block of :data:`FILTER_BLOCK` steps per call, the cross products by the same batched
+    matrix products; without a C compiler (or ``compiled=False``) in NumPy."""
+    kernel = _filter_kernel() if compiled else None
+    if kernel is not None:
+        return _reml_filter_compiled(kernel, u, X, tau_short, share_short, tau_long, share_long)
     n = u.size
     Y = np.column_stack([u, X])
     m = Y.shape[1]
@@ -314,6 +339,34 @@ def _reml_filter(u: np.ndarray, X: np.ndarray, tau_short, share_short, tau_long,
         a2 *= p2
         u11, u22, u12 = P11 - k1 * k1 * F, P22 - k2 * k2 * F, P12 - k1 * k2 * F
         P11, P22, P12 = f11 * u11 + q1, f22 * u22 + q2, f12 * u12
+    return _restricted(C, logdet, n)
+
+
+def _reml_filter_compiled(kernel, u, X, tau_short, share_short, tau_long, share_long):
+    """:func:`_reml_filter`'s steps by ``mg_reml_steps``, :data:`FILTER_BLOCK` at a time."""
+    n = u.size
+    Y = np.ascontiguousarray(np.column_stack([u, X]), dtype=np.float64)
+    m = Y.shape[1]
+    phi1, phi2, s1, s2, r, q1, q2 = _state_space(tau_short, share_short, tau_long, share_long)
+    G = phi1.size
+    zero = np.zeros(G)
+    c = np.ascontiguousarray(np.stack([phi1, phi2, r, q1, q2, phi1 ** 2, phi2 ** 2, phi1 * phi2, zero, zero]),
+                             dtype=np.float64)
+    P = np.ascontiguousarray(np.stack([s1, s2, zero]), dtype=np.float64)
+    a1, a2 = np.zeros((G, m)), np.zeros((G, m))
+    block = max(1, min(FILTER_BLOCK, n))
+    V = np.empty((G, block, m))
+    F = np.empty((block, G))
+    C, product = np.zeros((G, m, m)), np.empty((G, m, m))
+    logdet = np.zeros(G)
+    for t0 in range(0, n, block):
+        steps = min(block, n - t0)
+        kernel(G, m, t0, steps, block, Y.ctypes.data, c.ctypes.data, P.ctypes.data, a1.ctypes.data,
+               a2.ctypes.data, V.ctypes.data, F.ctypes.data)
+        for row in np.log(F[:steps]):
+            logdet += row
+        W = V[:, :steps, :]
+        C += np.matmul(W.transpose(0, 2, 1), W, out=product)
     return _restricted(C, logdet, n)
 
 
