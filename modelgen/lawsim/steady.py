@@ -204,7 +204,21 @@ def equilibrated_condition(jac: np.ndarray) -> np.ndarray:
         cols = np.max(np.abs(scaled), axis=1, keepdims=True)
         scaled = scaled / cols
     ok = np.all(np.isfinite(scaled), axis=(1, 2)) & np.all(rows > 0, axis=(1, 2)) & np.all(cols > 0, axis=(1, 2))
-    for i in np.flatnonzero(ok):
+    idx = np.flatnonzero(ok)
+    try:       # every set at once: the same LAPACK inverse and reductions per set, so the same numbers
+        inverse = np.linalg.inv(scaled[idx])
+    except np.linalg.LinAlgError:      # a singular set among them: one by one, it stays inf
+        return _conditions_one_by_one(scaled, idx, out)
+    with np.errstate(all="ignore"):
+        value = np.max(np.sum(np.abs(scaled[idx]), axis=2), axis=1) * np.max(np.sum(np.abs(inverse), axis=2), axis=1)
+    out[idx] = np.where(np.isfinite(value), value, np.inf)
+    return out
+
+
+def _conditions_one_by_one(scaled: np.ndarray, idx: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """:func:`equilibrated_condition` of the sets ``idx`` of ``scaled`` one at a time into
+    ``out`` (a singular one stays inf)."""
+    for i in idx:
         try:
             inverse = np.linalg.inv(scaled[i])
         except np.linalg.LinAlgError:
