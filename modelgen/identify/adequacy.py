@@ -27,9 +27,23 @@ PREFIX = "adequacy_"
 STATISTICS = ("r2", "structured", "runs")
 
 
+def _median(x: np.ndarray) -> float:
+    """``numpy.median`` of a 1-D ``x`` (the same number: the middle order statistic, or the mean
+    of the two middle ones), by one partition without its generic axis handling, which cost
+    more than the partition (two calls per fitted output)."""
+    n = x.size
+    if n == 0 or np.isnan(x).any():
+        return np.median(x)
+    h = n // 2
+    if n % 2:
+        return np.partition(x, h)[h]
+    part = np.partition(x, [h - 1, h])
+    return (part[h - 1] + part[h]) / 2.0
+
+
 def _runs(x: np.ndarray) -> int:
     """Number of runs of one sign in ``x`` about its median (zeros dropped)."""
-    s = np.sign(x - np.median(x))
+    s = np.sign(x - _median(x))
     s = s[s != 0]
     return int(1 + np.count_nonzero(s[1:] != s[:-1])) if s.size else 0
 
