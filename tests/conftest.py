@@ -10,13 +10,22 @@
   (:data:`FITS`), so ``test_zz_fit_invariants.py`` can check them all (no ``ok`` fit with
   a NaN parameter). The same check runs again when the process's session ends, since
   with pytest-xdist that test sees only the fits of the worker it runs in.
+* Bytecode caches are written (Python's default) even where the environment sets
+  ``PYTHONDONTWRITEBYTECODE``, in this process and in the commands the tests start: without them every
+  ``python -m modelgen`` process a test starts compiles the package from source, and every
+  pytest-xdist worker of every session rewrites the asserts of every test module again
+  (5-6 s of CPU per worker at collection, against 1-2 s reading the cached ones).
 """
 
 import math
 import os
+import sys
 
 import pytest
 from hypothesis import settings
+
+os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+sys.dont_write_bytecode = False
 
 settings.register_profile("ci", derandomize=True, print_blob=True)
 if os.environ.get("CI"):

@@ -1,6 +1,7 @@
 """The import graph (benchmarks/import_graph.py): no circle, at most MAX_UP imports back up a
 layer; and the check itself finds a circle and an upward import where they are."""
 
+import functools
 import importlib.util
 import sys
 from pathlib import Path
@@ -12,15 +13,21 @@ sys.modules.setdefault("import_graph", graph)
 spec.loader.exec_module(graph)
 
 
+@functools.lru_cache(maxsize=1)
+def _package_graph():
+    """The package's import graph, built once for the tests that read it (1.3 s each)."""
+    return graph.build()
+
+
 def test_no_circle_and_few_imports_back_up():
-    s = graph.summary(graph.build())
+    s = graph.summary(_package_graph())
     assert s["circles"] == []
     assert len(s["upward"]) <= graph.MAX_UP, [(a.source, a.line, a.target) for a in s["upward"]]
     assert s["modules"] > 100 and s["in_functions"] > 0     # function-level imports are read too
 
 
 def test_every_module_has_a_layer_and_infrastructure_is_lowest():
-    for name in graph.build().modules:
+    for name in _package_graph().modules:
         assert graph.layer(name) in graph.NAMES
     assert graph.layer("modelgen.runtime.executor") == 0 < graph.layer("modelgen.identify.fit")
     assert graph.layer("modelgen.fe.study") == graph.layer("modelgen.uq.study")
