@@ -641,6 +641,15 @@ def posterior(x: np.ndarray, D: np.ndarray | None, seed: int = 0) -> dict:
             "loglik": loglik}
 
 
+def long_run_task(margins, level: float, seed: int, design: np.ndarray | None) -> LongRun:
+    """:func:`long_run` as an executor task (a worker process): with one BLAS thread, as the
+    study's own process runs it, so the numbers do not depend on where it ran."""
+    from ..runtime.blas import blas_threads
+
+    with blas_threads(1):
+        return long_run(margins, level=level, seed=seed, design=design)
+
+
 def long_run(margins, *, level: float = 0.95, seed: int = 0, design: np.ndarray | None = None) -> LongRun:
     """Model-based standard error and interval of P(stable) = mean(margins < 0).
 

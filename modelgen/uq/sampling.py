@@ -75,14 +75,18 @@ def _effective_n(margins, meta: dict, model) -> float:
     return n / b if np.isfinite(b) and b >= 1 else n
 
 
-def interval(margins, boot: dict, meta: dict, level: float, seed: int = 0, design=None) -> dict:
+def interval(margins, boot: dict, meta: dict, level: float, seed: int = 0, design=None,
+             model: longrun.LongRun | None = None) -> dict:
     """``results.MODEL.sampling``: the headline sampling interval of the nominal P(stable).
 
     ``margins``: nominal max Re (n,) in procedure order; ``boot``/``meta``: the
     :func:`.bootstrap.bootstrap_p_stable` entry of the nominal curve and its ``_meta``;
-    ``design`` (n, k): the applications' design covariates (:func:`.longrun.design_features`).
+    ``design`` (n, k): the applications' design covariates (:func:`.longrun.design_features`);
+    ``model``: :func:`.longrun.long_run` of these margins, level, seed and design where the
+    caller computed it already (None: computed here).
     """
-    model = longrun.long_run(margins, level=level, seed=seed, design=design)
+    if model is None:
+        model = longrun.long_run(margins, level=level, seed=seed, design=design)
     width_boot = boot["hi"] - boot["lo"]
     width_model = model.hi - model.lo if model.available else float("nan")
     use_model = bool(model.available and width_model > width_boot)
