@@ -227,6 +227,20 @@ def test_replicates_are_seeded_and_scatter_like_the_population_estimate():
     assert np.all((0.5 * expect < spread) & (spread < 1.8 * expect)), (spread, expect)
 
 
+def test_replicates_refitted_in_worker_processes_are_the_replicates_refitted_here():
+    """The study refits the replicates over its executor: the resamples are drawn before, so
+    two worker processes give the same populations, bit for bit, as this process."""
+    from modelgen.runtime.executor import ProcessExecutor
+
+    _, est, cov, _ = _procedure(n=60, seed=3)
+    pop = fit_population(est, cov)
+    here = replicate_populations(est, cov, pop, 6, seed=7)
+    with ProcessExecutor(2) as executor:
+        there = replicate_populations(est, cov, pop, 6, seed=7, executor=executor)
+    assert len(here) == len(there) == 6
+    assert all(np.array_equal(a.mean, b.mean) and np.array_equal(a.cov, b.cov) for a, b in zip(here, there))
+
+
 def test_pool_records_attaches_population_replicates():
     _, est, cov, gone = _procedure(n=60, seed=4)
     names = ("a", "b", "c")

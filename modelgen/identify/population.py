@@ -306,26 +306,45 @@ def with_accuracy_floor(estimates, covariances, relative: float) -> np.ndarray:
 
 
 def replicate_populations(estimates, covariances, population: Population, n_replicates: int = 20,
-                          seed=0, tol: float = 1e-4, max_iter: int = 500) -> list[Population]:
+                          seed=0, tol: float = 1e-4, max_iter: int = 500, executor=None) -> list[Population]:
     """The population's own uncertainty: ``population`` refitted on ``n_replicates``
     resamples of the applications (with replacement; EM started at ``population``).
     A resample on which some component is determined by fewer than two applications is
     skipped (the list may be shorter). ``seed``: int or tuple of ints; ``tol``, ``max_iter``:
     of each refit's EM (:func:`fit_population`; a replicate is one draw of the population's
-    uncertainty, 1e-4 of a standard deviation is far below that uncertainty)."""
+    uncertainty, 1e-4 of a standard deviation is far below that uncertainty). ``executor``:
+    where the refits run (:mod:`modelgen.runtime.executor`, one task each; None: here); the
+    resamples are drawn here first, in the same order, so the replicates are the same."""
     x = np.atleast_2d(np.asarray(estimates, dtype=np.float64))
     C = np.asarray(covariances, dtype=np.float64)
     words = [int(w) for w in np.atleast_1d(seed)]
     rng = np.random.default_rng(np.random.SeedSequence(words + [0x5EED]))
-    out = []
-    for _ in range(int(n_replicates)):
-        rows = rng.integers(0, x.shape[0], x.shape[0])
+    fixed = (population.names, population.log, max_iter, tol, (population.mean, population.cov))
+    tasks = [(x[rows], C[rows], *fixed) for rows in (rng.integers(0, x.shape[0], x.shape[0])
+                                                     for _ in range(int(n_replicates)))]
+    if executor is None:
+        refits = [_replicate(task) for task in tasks]
+    else:
+        refits = executor.map(_replicate, tasks, on_error=_replicate_here)
+    return [r for r in refits if r is not None]
+
+
+def _replicate(task: tuple) -> Population | None:
+    """One replicate of :func:`replicate_populations` (an executor task), None where the
+    resample does not determine the population; with one BLAS thread wherever it runs."""
+    from ..runtime.blas import blas_threads
+
+    x, C, names, log, max_iter, tol, start = task
+    with blas_threads(1):
         try:
-            out.append(fit_population(x[rows], C[rows], population.names, population.log, max_iter=max_iter,
-                                      tol=tol, start=(population.mean, population.cov)))
+            return fit_population(x, C, names, log, max_iter=max_iter, tol=tol, start=start)
         except (ValueError, np.linalg.LinAlgError):
-            continue
-    return out
+            return None
+
+
+def _replicate_here(task: tuple, exc: BaseException) -> Population | None:
+    """A replicate whose worker failed: fitted in this process (the same numbers)."""
+    return _replicate(task)
 
 
 def share_given_data(p, draws: int | None = None) -> dict:

@@ -122,7 +122,7 @@ def _mapped_covariance(to_params, mean, cov):
     return np.einsum("npk,nkl,nql->npq", J, cov, J)
 
 
-def _population_posteriors(x, C, enter, pooled, labels, log, known=None):
+def _population_posteriors(x, C, enter, pooled, labels, log, known=None, executor=None):
     """The population of the ``pooled`` components (accuracy floor added to every entering
     application's covariance), its replicates on resamples of the applications, and every
     application's posterior under each: (population, replicates, posteriors, (mean (n, d),
@@ -142,19 +142,32 @@ def _population_posteriors(x, C, enter, pooled, labels, log, known=None):
         pop, replicas = known, []
     else:
         pop = fit_population(xj[enter], Cj[enter], [labels[k] for k in j], None if log is None else log[j])
-        replicas = replicate_populations(xj[enter], Cj[enter], pop, N_REPLICATES, seed=0)
+        replicas = replicate_populations(xj[enter], Cj[enter], pop, N_REPLICATES, seed=0, executor=executor)
 
-    def full(population):
-        post = posteriors(population, xj, Cj)
-        point, pcov = post.natural(population.log)        # in the pooled space
+    def full(point, pcov):
         mean = np.where(enter[:, None], x, np.nan)
         mean[:, j] = point
         cov = np.zeros(C.shape)
         cov[np.ix_(np.arange(n), j, j)] = pcov
-        return post, (mean, cov)
+        return mean, cov
 
-    post, own = full(pop)
-    return pop, replicas, post, own, [full(r)[1] for r in replicas]
+    post = posteriors(pop, xj, Cj)
+    own = full(*post.natural(pop.log))                    # in the pooled space
+    tasks = [(r, xj, Cj) for r in replicas]
+    natural = executor.map(_natural_posteriors, tasks) if executor is not None and tasks \
+        else [_natural_posteriors(task) for task in tasks]
+    return pop, replicas, post, own, [full(*pair) for pair in natural]
+
+
+def _natural_posteriors(task: tuple) -> tuple:
+    """Every application's posterior (mean, cov) in natural units under one population
+    replicate (an executor task: the same numbers wherever it runs)."""
+    from ..identify.population import posteriors
+    from ..runtime.blas import blas_threads
+
+    population, xj, Cj = task
+    with blas_threads(1):
+        return posteriors(population, xj, Cj).natural(population.log)
 
 
 def _pooling_space(records: list, names: tuple, library):
@@ -264,7 +277,7 @@ def _flag_off_scale(records: list, enter: np.ndarray) -> None:
                 f"not pooled: its estimate is off the procedure's scale (more than {OFF_SCALE:g} times the median)")
 
 
-def pool_records(records: list, names: tuple, library=None, population=None) -> dict:
+def pool_records(records: list, names: tuple, library=None, population=None, executor=None) -> dict:
     """Fit the population of one model's applications and attach every posterior.
 
     ``records``: the model's :class:`~.tasks.AppRecord` list, modified in place:
@@ -279,7 +292,8 @@ def pool_records(records: list, names: tuple, library=None, population=None) -> 
     parameter flagged NaN. ``population``: a :class:`~modelgen.identify.population.Population`
     of the pooled components (names ``c0..`` in coefficient space, the parameter names
     otherwise) taken as known instead of fitted, without replicates — e.g. the generator's
-    own population in ``benchmarks/bench_pooling.py --oracle``. Returns
+    own population in ``benchmarks/bench_pooling.py --oracle``. ``executor``: where the
+    population's replicates are refitted (one task each; None: here; the same numbers). Returns
     ``results.MODEL.pooling`` without the probabilities."""
     names = tuple(names)
     n_nonid = sum(r.status == "non-identifiable" for r in records)
@@ -295,7 +309,8 @@ def pool_records(records: list, names: tuple, library=None, population=None) -> 
         return {"available": False, "reason": "fewer than two applications determine any parameter", **base}
     _flag_off_scale(records, enter)
     try:
-        pop, replicas, post, own, rep = _population_posteriors(x, C, enter, pooled, labels, log, population)
+        pop, replicas, post, own, rep = _population_posteriors(x, C, enter, pooled, labels, log, population,
+                                                               executor)
     except (ValueError, np.linalg.LinAlgError) as exc:
         return {"available": False, "reason": f"population not estimable: {exc}", **base}
     if not (np.isfinite(pop.log_likelihood) and post.usable.any()):

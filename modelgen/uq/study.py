@@ -803,7 +803,7 @@ def _run(data, columns, plan: StudyPlan, evaluators: dict, executor: Executor, s
     design = longrun.design_features([a.normal_force for a in apps], [a.velocity for a in apps],
                                      [a.time for a in apps])
     apps = _without_samples(apps)
-    pooling = _pool(by_model, laws)
+    pooling = _pool(by_model, laws, executor)
     steps = {n: stability_step(models[n], evaluators[n], options, executor, stages) for n in options.models}
     with stages.stage("stability"):
         studies = {n: _analyse(models[n], by_model[n], options, sims[n].s if n in sims else None, steps[n])
@@ -906,13 +906,15 @@ def _identify(apps, prepared: dict, options: StudyOptions, executor: Executor,
     return by_model
 
 
-def _pool(by_model: dict, laws: dict) -> dict:
+def _pool(by_model: dict, laws: dict, executor: Executor | None = None) -> dict:
     """``results.MODEL.pooling`` of every model: the procedure's population and each
     application's posterior (:mod:`.pooled`); applications that do not determine some
-    parameters borrow them instead of being dropped."""
+    parameters borrow them instead of being dropped. The population's replicates are refitted
+    over ``executor`` (its workers are idle once the fits are done; profile of a warm study:
+    the replicates were most of the 0.7 s the pooling took in this process)."""
     from .pooled import pool_records
 
-    return {n: pool_records(records, tuple(laws[n].params), getattr(laws[n], "library", None))
+    return {n: pool_records(records, tuple(laws[n].params), getattr(laws[n], "library", None), executor=executor)
             for n, records in by_model.items()}
 
 
