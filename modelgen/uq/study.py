@@ -803,7 +803,8 @@ def _run(data, columns, plan: StudyPlan, evaluators: dict, executor: Executor, s
     design = longrun.design_features([a.normal_force for a in apps], [a.velocity for a in apps],
                                      [a.time for a in apps])
     apps = _without_samples(apps)
-    pooling = _pool(by_model, laws, executor)
+    with stages.stage("pooling"):
+        pooling = _pool(by_model, laws, executor)
     steps = {n: stability_step(models[n], evaluators[n], options, executor, stages) for n in options.models}
     with stages.stage("stability"):
         studies = {n: _analyse(models[n], by_model[n], options, sims[n].s if n in sims else None, steps[n])
