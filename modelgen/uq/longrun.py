@@ -67,7 +67,32 @@ from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 
 import numpy as np
-from scipy import special
+
+
+
+class _Special:
+    """``scipy.special``, imported when first used: its array-API layer costs a process
+    0.2-0.4 s to import, which a study's start-up need not wait for (the study imports it
+    in the background while its workers fit, :func:`import_special_soon`)."""
+
+    def __getattr__(self, name):
+        from scipy import special as module
+
+        return getattr(module, name)
+
+
+special = _Special()
+
+
+def import_special_soon() -> None:
+    """Import ``scipy.special`` in a background thread now (this process has a CPU to spare:
+    its worker processes are fitting)."""
+    import importlib
+    import threading
+
+    threading.Thread(target=importlib.import_module, args=("scipy.special",), daemon=True,
+                     name="import scipy.special").start()
+
 
 #: fewer usable applications than this: no model is fitted
 MIN_APPLICATIONS = 20

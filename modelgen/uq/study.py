@@ -898,6 +898,8 @@ def _identify(apps, prepared: dict, options: StudyOptions, executor: Executor,
     laws = {n: _with_shared_values(prepared[n], apps, options) for n in options.models}
     tasks = [(laws, part, tuple(options.alphas), options.fit_options)
              for part in chunks(apps, options.chunk_size)]
+    if executor.spreads:          # this process waits for the fits: the statistics' scipy.special meanwhile
+        longrun.import_special_soon()
     with stages.stage("identification", total=len(tasks)) as advance:
         parts = executor.map(fit_chunk, tasks, progress=advance, on_error=failed_chunk)
     by_model: dict[str, list[AppRecord]] = {n: [] for n in options.models}
