@@ -154,7 +154,7 @@ def _population_posteriors(x, C, enter, pooled, labels, log, known=None, executo
     post = posteriors(pop, xj, Cj)
     own = full(*post.natural(pop.log))                    # in the pooled space
     tasks = [(r, xj, Cj) for r in replicas]
-    natural = executor.map(_natural_posteriors, tasks) if executor is not None and tasks \
+    natural = executor.map(_natural_posteriors, tasks, on_error=_natural_here) if executor is not None and tasks \
         else [_natural_posteriors(task) for task in tasks]
     return pop, replicas, post, own, [full(*pair) for pair in natural]
 
@@ -168,6 +168,11 @@ def _natural_posteriors(task: tuple) -> tuple:
     population, xj, Cj = task
     with blas_threads(1):
         return posteriors(population, xj, Cj).natural(population.log)
+
+
+def _natural_here(task: tuple, exc: BaseException) -> tuple:
+    """:func:`_natural_posteriors` in this process where its worker failed (the same numbers)."""
+    return _natural_posteriors(task)
 
 
 def _pooling_space(records: list, names: tuple, library):
