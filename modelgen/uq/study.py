@@ -454,13 +454,37 @@ def _mark_without_scale(records: list[AppRecord], scale: np.ndarray) -> None:
             rec.reason = "no scale factor: the application's mean matched quantity is not positive"
 
 
+def _sequence_models(studies: dict, opts: StudyOptions, design, executor: Executor) -> dict:
+    """Each model's sequence model of its nominal margins (:func:`.longrun.long_run`, the
+    statistics stage's largest cost: 0.2 s per model), started in a worker process where the
+    executor has one to spare (its workers are idle once the fits are done), so it runs while
+    this process summarises: name -> future, or None (computed in :func:`_summarise`)."""
+    out = {}
+    for name, ms in studies.items():
+        task = functools.partial(longrun.long_run_task, ms.nominal, opts.ci_level, opts.seed, design)
+        out[name] = executor.submit(task)
+    return out
+
+
+def _sequence_result(future) -> longrun.LongRun | None:
+    """The result of a :func:`_sequence_models` future; None (computed here instead) where
+    there is none or its worker failed (the same function: the same numbers)."""
+    if future is None:
+        return None
+    try:
+        return future.result()
+    except Exception:  # noqa: BLE001 - a lost worker: the sequence model is computed in this process
+        return None
+
+
 def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | None = None,
-               design: np.ndarray | None = None) -> dict:
+               design: np.ndarray | None = None, sequence=None) -> dict:
     """The summary.json entry of one model: P(stable) nominal/min/max, the fuzzy alpha-cuts
     with the corner check, the bootstrap intervals, moments of max Re, band widths.
     ``block``: the model's block length and the series that set it
     (:func:`model_block_length`); None chooses it from this model's curves alone. ``design``
-    (n, k): the applications' design covariates for the sequence model (:func:`.longrun.design_features`)."""
+    (n, k): the applications' design covariates for the sequence model (:func:`.longrun.design_features`);
+    ``sequence``: a future of that sequence model (:func:`_sequence_models`), or None."""
     valid = np.isfinite(ms.nominal)
     g = ms.grid
     fuzzy_entry = _fuzzy_summary(g, ms.values[valid])
@@ -488,7 +512,8 @@ def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | No
         "alpha_levels": [float(a) for a in g.alphas],
         "fuzzy": fuzzy_entry,
         "bootstrap": _bootstrap_summary(boot, meta, block),
-        "sampling": sampling.interval(ms.nominal, boot["nominal"], meta, opts.ci_level, opts.seed, design),
+        "sampling": sampling.interval(ms.nominal, boot["nominal"], meta, opts.ci_level, opts.seed, design,
+                                      _sequence_result(sequence)),
         "max_real": {"nominal": cdf.moments(ms.nominal), "min": cdf.moments(ms.lower),
                      "max": cdf.moments(ms.upper)},
         "band": band,
@@ -778,7 +803,8 @@ def _run(data, columns, plan: StudyPlan, evaluators: dict, executor: Executor, s
     design = longrun.design_features([a.normal_force for a in apps], [a.velocity for a in apps],
                                      [a.time for a in apps])
     apps = _without_samples(apps)
-    pooling = _pool(by_model, laws)
+    with stages.stage("pooling"):
+        pooling = _pool(by_model, laws, executor)
     steps = {n: stability_step(models[n], evaluators[n], options, executor, stages) for n in options.models}
     with stages.stage("stability"):
         studies = {n: _analyse(models[n], by_model[n], options, sims[n].s if n in sims else None, steps[n])
@@ -787,8 +813,10 @@ def _run(data, columns, plan: StudyPlan, evaluators: dict, executor: Executor, s
             ms.source, ms.prepared = plan.models[n].source, laws[n]
         _require_usable(studies, path)       # before any figure of them is drawn
         stages.publish("studies", studies)   # figures that need only these are drawn meanwhile
+    sequences = _sequence_models(studies, options, design, executor)
     with stages.stage("statistics"):
-        summaries = {n: _summarise(ms, options, model_block_length(ms, options), design) for n, ms in studies.items()}
+        summaries = {n: _summarise(ms, options, model_block_length(ms, options), design, sequences[n])
+                     for n, ms in studies.items()}
         for n, ms in studies.items():
             ms.summary = summaries[n]
             if n in pooling:
@@ -870,6 +898,8 @@ def _identify(apps, prepared: dict, options: StudyOptions, executor: Executor,
     laws = {n: _with_shared_values(prepared[n], apps, options) for n in options.models}
     tasks = [(laws, part, tuple(options.alphas), options.fit_options)
              for part in chunks(apps, options.chunk_size)]
+    if executor.spreads:          # this process waits for the fits: the statistics' scipy.special meanwhile
+        longrun.import_special_soon()
     with stages.stage("identification", total=len(tasks)) as advance:
         parts = executor.map(fit_chunk, tasks, progress=advance, on_error=failed_chunk)
     by_model: dict[str, list[AppRecord]] = {n: [] for n in options.models}
@@ -879,13 +909,15 @@ def _identify(apps, prepared: dict, options: StudyOptions, executor: Executor,
     return by_model
 
 
-def _pool(by_model: dict, laws: dict) -> dict:
+def _pool(by_model: dict, laws: dict, executor: Executor | None = None) -> dict:
     """``results.MODEL.pooling`` of every model: the procedure's population and each
     application's posterior (:mod:`.pooled`); applications that do not determine some
-    parameters borrow them instead of being dropped."""
+    parameters borrow them instead of being dropped. The population's replicates are refitted
+    over ``executor`` (its workers are idle once the fits are done; profile of a warm study:
+    the replicates were most of the 0.7 s the pooling took in this process)."""
     from .pooled import pool_records
 
-    return {n: pool_records(records, tuple(laws[n].params), getattr(laws[n], "library", None))
+    return {n: pool_records(records, tuple(laws[n].params), getattr(laws[n], "library", None), executor=executor)
             for n, records in by_model.items()}
 
 
