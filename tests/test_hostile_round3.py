@@ -564,7 +564,9 @@ def test_cea_json_is_standard_json_when_a_value_is_not_finite(tmp_path, capsys):
 
     data = json.loads(text, parse_constant=refuse)
     zero = [e for e in data["eigenvalues"] if e["re"] == 0.0 and e["im"] == 0.0]
-    assert zero and zero[0]["damping_ratio"] is None and zero[0]["tolerance"] is None
+    # its accuracy is finite: the left vector's inverse iteration is nudged on the pencil's own
+    # eigenvalue scale (it was infinite, written null)
+    assert zero and zero[0]["damping_ratio"] is None and 0 < zero[0]["tolerance"] < 1e-8
     assert data["verdict"].startswith("flutter")
 
 

@@ -161,8 +161,14 @@ def test_extremes_objective_reproduces_the_grid_refits(tiny):
     for ms in result.models.values():
         objective, reason = checks.refit_objective(ms, ms.scale)
         assert objective is not None, reason
-        # applications borrowing from the population have no band and no refit data
-        apps = np.array([i for i in np.flatnonzero(np.isfinite(ms.nominal)) if not ms.records[i].borrowed])
+        # applications borrowing from the population have no band and no refit data; an
+        # output-error fit (equation error's retry on a short record) has none either: its
+        # objective is NaN there and the check keeps the grid's value
+        usable = [i for i in np.flatnonzero(np.isfinite(ms.nominal)) if not ms.records[i].borrowed]
+        apps = np.array([i for i in usable if getattr(ms.records[i], "refitter", None) is not None])
+        without = [i for i in usable if i not in apps]
+        assert apps.size >= 3 and all(ms.records[i].strategy == "output-error" for i in without)
+        assert np.all(np.isnan(objective(np.array(without, dtype=int), np.zeros((len(without), ms.grid.dim)))))
         lo = np.array([[ms.records[i].bands[b][0] for b in ms.band_names()] for i in apps])
         hi = np.array([[ms.records[i].bands[b][1] for b in ms.band_names()] for i in apps])
         shifts = np.stack([ms.grid.shifts(np.minimum(a, 0), np.maximum(b, 0)) for a, b in zip(lo, hi)])

@@ -454,20 +454,11 @@ def _mark_without_scale(records: list[AppRecord], scale: np.ndarray) -> None:
             rec.reason = "no scale factor: the application's mean matched quantity is not positive"
 
 
-def _sequence_models(studies: dict, opts: StudyOptions, design, executor: Executor) -> dict:
-    """Each model's sequence model of its nominal margins (:func:`.longrun.long_run`, the
-    statistics stage's largest cost: 0.2 s per model), started in a worker process where the
-    executor has one to spare (its workers are idle once the fits are done), so it runs while
-    this process summarises: name -> future, or None (computed in :func:`_summarise`)."""
-    out = {}
-    for name, ms in studies.items():
-        task = functools.partial(longrun.long_run_task, ms.nominal, opts.ci_level, opts.seed, design)
-        out[name] = executor.submit(task)
-    return out
-
-
 def _sequence_result(future) -> longrun.LongRun | None:
-    """The result of a :func:`_sequence_models` future; None (computed here instead) where
+    """The result of a sequence-model future (:func:`_run` starts each model's
+    :func:`.longrun.long_run_task` in a worker process where the executor has one to spare, its
+    workers idle once the fits are done, so it runs while this process summarises: the
+    statistics stage's largest cost, 0.2 s per model); None (computed here instead) where
     there is none or its worker failed (the same function: the same numbers)."""
     if future is None:
         return None
@@ -484,7 +475,7 @@ def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | No
     ``block``: the model's block length and the series that set it
     (:func:`model_block_length`); None chooses it from this model's curves alone. ``design``
     (n, k): the applications' design covariates for the sequence model (:func:`.longrun.design_features`);
-    ``sequence``: a future of that sequence model (:func:`_sequence_models`), or None."""
+    ``sequence``: a future of that sequence model (:func:`_sequence_result`), or None."""
     valid = np.isfinite(ms.nominal)
     g = ms.grid
     fuzzy_entry = _fuzzy_summary(g, ms.values[valid])
@@ -813,7 +804,8 @@ def _run(data, columns, plan: StudyPlan, evaluators: dict, executor: Executor, s
             ms.source, ms.prepared = plan.models[n].source, laws[n]
         _require_usable(studies, path)       # before any figure of them is drawn
         stages.publish("studies", studies)   # figures that need only these are drawn meanwhile
-    sequences = _sequence_models(studies, options, design, executor)
+    sequences = {n: executor.submit(functools.partial(longrun.long_run_task, ms.nominal, options.ci_level,
+                                                      options.seed, design)) for n, ms in studies.items()}
     with stages.stage("statistics"):
         summaries = {n: _summarise(ms, options, model_block_length(ms, options), design, sequences[n])
                      for n, ms in studies.items()}
