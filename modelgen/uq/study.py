@@ -810,15 +810,7 @@ def _run(data, columns, plan: StudyPlan, evaluators: dict, executor: Executor, s
         summaries = {n: _summarise(ms, options, model_block_length(ms, options), design, sequences[n])
                      for n, ms in studies.items()}
         for n, ms in studies.items():
-            ms.summary = summaries[n]
-            if n in pooling:
-                ms.summary["pooling"] = pooling[n]
-            if n in scales:
-                ms.summary["similarity"] = scales[n]
-            if ms.fe is not None:
-                ms.summary["fe"] = ms.fe.summary()
-            elif getattr(steps[n], "marginal", None):
-                ms.summary.update(steps[n].marginal_entry(ms.records))
+            _attach_summary(ms, summaries[n], {"pooling": pooling, "similarity": scales}, n, steps[n])
     added = run_addons(studies, sims, options, stages)
     if options.mc > 0:
         for k, ms in enumerate(studies.values()):
@@ -830,6 +822,18 @@ def _run(data, columns, plan: StudyPlan, evaluators: dict, executor: Executor, s
     reader = {a.id: a.decisions() for a in procedure.index}
     return StudyResult(summary, studies, _mean_cof(apps, by_model), example,
                        np.array([int(a.id) for a in apps], dtype=np.int64), reader)
+
+
+def _attach_summary(ms: ModelStudy, summary: dict, entries: dict, name: str, step) -> None:
+    """``ms.summary``: the model's ``summary`` (:func:`_summarise`) with its entry of each of
+    ``entries`` (key -> {model name -> entry}: its pooling, its similarity) where it has one,
+    and the FE study's summary or the marginal sets' entry of its stability ``step``."""
+    ms.summary = summary
+    summary.update({key: by_model[name] for key, by_model in entries.items() if name in by_model})
+    if ms.fe is not None:
+        summary["fe"] = ms.fe.summary()
+    elif getattr(step, "marginal", None):
+        summary.update(step.marginal_entry(ms.records))
 
 
 def _without_samples(apps) -> list:
