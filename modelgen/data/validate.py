@@ -491,12 +491,68 @@ def _short_phase_note() -> str:
 
 def _time_base_notes(prep: Preparation, time: np.ndarray, h: float) -> None:
     """Note an application whose time column may not be in seconds: sampled at a step of
-    :data:`SLOW_STEP_S` or more (milliseconds read as seconds), or loaded for less than
-    :data:`SHORT_PHASE_S` (minutes or hours read as seconds)."""
+    :data:`SLOW_STEP_S` or more (milliseconds read as seconds), loaded for less than
+    :data:`SHORT_PHASE_S` (minutes or hours read as seconds), or sampled at 1/60 or 1/3600
+    of a logger's step (:func:`_minutes_step_note`: minutes or hours read as seconds where
+    the braking lasts long enough not to look short)."""
     if h >= SLOW_STEP_S:
         prep.notes.append(_slow_step_note(h))
     if float(np.nanmax(time) - np.nanmin(time)) < SHORT_PHASE_S:
         prep.notes.append(_short_phase_note())
+    else:
+        note = _minutes_step_note(h)
+        if note:
+            prep.notes.append(note)
+
+
+#: relative tolerance within which a sampling step is a logger's step (a logger's clock runs
+#: within 10**-4 of its nominal rate: the CETR exports' least-squares step is 0.0199988 s)
+LOGGER_STEP_TOLERANCE = 1e-3
+#: mantissas of a logger's sampling step in seconds (1, 2, 2.5, 4 or 5 times a power of ten:
+#: 1 kHz, 500, 400, 250, 200, 100, 50, 25, 20, 10 Hz, ...)
+LOGGER_STEP_MANTISSAS = (1.0, 2.0, 2.5, 4.0, 5.0, 10.0)
+#: rates (Hz) of video and mains-synchronous loggers, a logger's rates as well (an honest
+#: 60 Hz record is not 1 Hz in minutes)
+FRAME_RATES_HZ = (24.0, 25.0, 30.0, 48.0, 50.0, 60.0, 120.0, 240.0)
+#: time units whose step, read as seconds, is 1/factor of a logger's step: (factor, unit)
+COARSE_TIME_UNITS = ((60.0, "min"), (3600.0, "h"))
+#: the longest logger's step (s) 1/60 of which is suspected: a logger slower than 5 Hz in
+#: minutes reads as less than 300 Hz, among the frame and mains rates of honest loggers
+MINUTES_STEP_MAX_S = 0.2
+
+
+def logger_step(h: float) -> float | None:
+    """The logger's sampling step (s) within :data:`LOGGER_STEP_TOLERANCE` of ``h`` — a
+    mantissa of :data:`LOGGER_STEP_MANTISSAS` times a power of ten, ``2**-n`` (1024 Hz),
+    or 1 / a rate of :data:`FRAME_RATES_HZ` — or None."""
+    if not (np.isfinite(h) and h > 0):
+        return None
+    decade = 10.0 ** np.floor(np.log10(h))
+    candidates = [m * decade for m in LOGGER_STEP_MANTISSAS]
+    candidates.append(2.0 ** np.round(np.log2(h)))
+    candidates += [1.0 / f for f in FRAME_RATES_HZ]
+    best = min(candidates, key=lambda c: abs(h / c - 1.0))
+    return float(best) if abs(h / best - 1.0) <= LOGGER_STEP_TOLERANCE else None
+
+
+def _minutes_step_note(h: float) -> str | None:
+    """The note on an application sampled at a step that is no logger's but 1/60 (1/3600) of
+    one: a 100 Hz record with its time in minutes reads as 6 kHz (1/6000 s), and a braking of
+    60 s or more as 1 s or more — long enough to pass as a braking, while every time constant
+    a law is fitted with comes out 60 times too short. The step is the only trace: a logger's
+    step is a round number of seconds (:func:`logger_step`), 1/6000 s is not, 60 times it is.
+    An honest record at such a rate (300, 600 Hz, 1.2, 1.5, 3, 6 kHz, ...) gets the note too;
+    it says what was read, and how a column in minutes is read."""
+    if logger_step(h) is not None:
+        return None
+    for factor, unit in COARSE_TIME_UNITS:
+        step = logger_step(factor * h)
+        if step is not None and step <= MINUTES_STEP_MAX_S:
+            return (f"{SLOW_STEP_NOTE_START}{step / factor:.4g} s ({factor / step:.4g} Hz), 1/{factor:g} of a "
+                    f"logger's step of {step:g} s ({1.0 / step:.4g} Hz), the time column read in seconds: a column "
+                    f"in {'minutes' if unit == 'min' else 'hours'} is read through a reading profile with the time "
+                    f"unit \"{unit}\" (docs/data.md)")
+    return None
 
 
 def _slow_step_note(h: float) -> str:

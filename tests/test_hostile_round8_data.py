@@ -1,0 +1,103 @@
+"""Eighth hostile round, the measurement side: exports written by other people's tools, from
+docs/data.md alone (a time column in minutes under brakings long enough to pass as seconds,
+an application joined across two exports, and the kinds of file a lab's software writes).
+Each test asserts the numbers read against the numbers written, or a one-line refusal
+naming the file, field or row (exit status 2), or the note that says what the file does not.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from modelgen.cli import main
+
+HEADER = "time,application,mu,temperature,normal_force,velocity"
+
+
+def _procedure(n_app=3, rate=100.0, seconds=4.0, seed=0, lead_s=0.3):
+    """(rows (n, 6), mean COF per application): stop brakings with a COF that relaxes to a
+    level of its own, a force ramp-in and unloaded rows before and after each (noise only)."""
+    rng = np.random.default_rng(seed)
+    rows, means, t0 = [], [], 0.0
+    for k in range(1, n_app + 1):
+        lead, n = int(lead_s * rate), int(seconds * rate)
+        t = t0 + np.arange(n + 2 * lead) / rate
+        tau = np.arange(n) / rate
+        fn = rng.normal(0.0, 0.2, t.size)
+        fn[lead:lead + n] = 200.0 * np.minimum(1.0, 0.1 + tau / 2.0) + rng.normal(0.0, 0.5, n)
+        v = np.full(t.size, 3.0)
+        v[lead:lead + n] = 3.0 * (1 - 0.8 * tau / seconds)
+        mu = rng.normal(0.0, 3.0, t.size)
+        level = 0.35 + 0.03 * k
+        mu[lead:lead + n] = level + (0.3 - level) * np.exp(-tau / 1.5) + rng.normal(0.0, 0.003, n)
+        means.append(float(np.mean(mu[lead:lead + n])))
+        temp = 60.0 + 10.0 * k + np.concatenate([np.zeros(lead), 20 * (1 - np.exp(-tau / 5)),
+                                                 np.full(lead, 20 * (1 - np.exp(-seconds / 5)))])
+        temp += rng.normal(0.0, 0.05, t.size)
+        rows.append(np.column_stack([t, np.full(t.size, k), mu, temp, fn, v]))
+        t0 = t[-1] + 5.0
+    return np.vstack(rows), means
+
+
+def _lines(rows, time_factor=1.0, sep=","):
+    return [sep.join([f"{r[0] * time_factor:.12g}", str(int(r[1]))] + [f"{x:.9g}" for x in r[2:]]) for r in rows]
+
+
+def _csv(path, rows, header=HEADER, time_factor=1.0, sep=","):
+    path.write_text("\n".join([header.replace(",", sep)] + _lines(rows, time_factor, sep)) + "\n", encoding="utf-8")
+    return path
+
+
+def _one_line(capsys, argv):
+    status = main([str(a) for a in argv])
+    err = capsys.readouterr().err.strip()
+    assert status == 2 and len(err.splitlines()) == 1 and "Traceback" not in err, (status, err)
+    return err
+
+
+def _info(capsys, path, *extra):
+    assert main(["data", "info", "--json", *map(str, extra), str(path)]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+# --- a time column in minutes under brakings of 60 s and more --------------------------------------
+
+@pytest.mark.parametrize("rate", [100.0, 50.0, 1000.0])
+def test_minutes_under_long_brakings_are_noted_from_the_sampling_step(tmp_path, capsys, rate):
+    """Brakings of 70 s at 100 Hz (50 Hz, 1 kHz) with the time in minutes read as 1.17 s at
+    6 kHz (3 kHz, 60 kHz): long enough for the note on phases under 1 s to stay silent, so
+    every law was fitted with its time constants 60 times too short and nothing said so. The
+    step, 1/6000 s, is no logger's step, and 60 times it is: each application says so now;
+    the same record in seconds gets no note."""
+    rows, _ = _procedure(n_app=2, rate=rate, seconds=70.0)
+    info = _info(capsys, _csv(tmp_path / "m.csv", rows, time_factor=1 / 60))
+    apps = info["applications"]
+    assert [a["status"] for a in apps] == ["ok", "ok"]
+    expected = (f"sampling step {1 / (60 * rate):.4g} s ({60 * rate:.4g} Hz), 1/60 of a logger's step of "
+                f"{1 / rate:g} s ({rate:.4g} Hz)")
+    for a in apps:
+        assert expected in a["reader_notes"] and 'time unit "min"' in a["reader_notes"], a["reader_notes"]
+        assert "loaded phase shorter" not in a["reader_notes"]
+    plain = _info(capsys, _csv(tmp_path / "s.csv", rows))
+    assert [a["reader_notes"] for a in plain["applications"]] == ["", ""]
+
+
+def test_the_minutes_note_is_on_the_console_of_fit_once_for_all_applications(tmp_path, capsys):
+    rows, _ = _procedure(n_app=2, seconds=70.0)
+    path = _csv(tmp_path / "m.csv", rows, time_factor=1 / 60)
+    assert main(["fit", "--data", str(path), "--model", "hoffmann_coulomb", "--out", str(tmp_path / "f"), "-q"]) == 0
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("reader:")]
+    assert lines == ["reader: 2 applications: sampling step 0.0001667 s (6000 Hz), 1/60 of a logger's step of "
+                     "0.01 s (100 Hz), the time column read in seconds: a column in minutes is read through a "
+                     "reading profile with the time unit \"min\" (docs/data.md)"]
+
+
+@pytest.mark.parametrize("rate", [100.0, 200.0, 250.0, 500.0, 1000.0, 1024.0, 60.0, 50.0, 10.0, 20.0, 25.0, 400.0])
+def test_honest_logger_rates_get_no_time_unit_note(tmp_path, capsys, rate):
+    """A record in seconds at a logger's rate (1-2-2.5-4-5 steps, powers of two, the frame and
+    mains rates 50/60 Hz): no note."""
+    rows, _ = _procedure(n_app=1, rate=rate, seconds=max(4.0, 200.0 / rate))
+    info = _info(capsys, _csv(tmp_path / "s.csv", rows))
+    assert info["applications"][0]["status"] == "ok"
+    assert info["applications"][0]["reader_notes"] == ""
