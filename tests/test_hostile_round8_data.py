@@ -101,3 +101,83 @@ def test_honest_logger_rates_get_no_time_unit_note(tmp_path, capsys, rate):
     info = _info(capsys, _csv(tmp_path / "s.csv", rows))
     assert info["applications"][0]["status"] == "ok"
     assert info["applications"][0]["reader_notes"] == ""
+
+
+# --- an application joined across two exports: messages name each file's own line ---------------
+
+LINK = """
+[file]
+separator = ";"
+decimal = ","
+units_row = true
+[applications]
+split = "column"
+column = "Nr"
+[columns]
+time = { column = "Zeit", unit = "s" }
+mu = { column = "Reibwert" }
+temperature = { column = "Temp", unit = "°C" }
+normal_force = { column = "Fn", unit = "N" }
+velocity = { column = "v", unit = "km/h" }
+"""
+#: the file line of the first data row of a LINK-like export (4 metadata lines, header, units)
+LINK_FIRST = 7
+
+
+def _link(path, rows, blank_after=()):
+    """A LINK-like export: metadata lines, a header, a units row, semicolons, decimal commas,
+    the speed in km/h; a blank line after each data row index of ``blank_after``."""
+    lines = ["LINK M2800 export", "Program: AK Master", "Section: 5 Fade", "", "Zeit;Nr;Reibwert;Temp;Fn;v",
+             "s;-;-;°C;N;km/h"]
+    for i, r in enumerate(rows):
+        lines.append(";".join([f"{r[0]:.4f}", str(int(r[1]))] + [f"{x:.6g}" for x in r[2:5]]
+                              + [f"{r[5] * 3.6:.6g}"]).replace(".", ","))
+        if i in blank_after:
+            lines.append("")
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def test_a_problem_in_the_second_file_of_a_joined_application_names_that_file_and_its_line(tmp_path):
+    """Braking 2 cut into a.csv and b.csv: a negative normal force 50 rows into b.csv was
+    named 'row 717', a line counted on from a.csv's first line of braking 2, in neither
+    file what the message said. Now 'row 57 of b.csv', its own line; a problem in the first
+    part names a.csv's line."""
+    from modelgen.data import open_profiled
+
+    rows, _ = _procedure()
+    second = np.flatnonzero(rows[:, 1] == 2)
+    cut = int(second[200])
+    rows[cut + 50:cut + 60, 4] = -5.0
+    (tmp_path / "link.toml").write_text(LINK)
+    a, b = _link(tmp_path / "a.csv", rows[:cut]), _link(tmp_path / "b.csv", rows[cut:])
+    proc = open_profiled(tmp_path / "link.toml", [a, b])
+    app = proc.index[1]
+    assert app.status == "failed" and app.source == "a.csv Nr 2 + b.csv Nr 2 (one application across two files)"
+    t = rows[cut + 50, 0]
+    assert app.reason.startswith(f"negative normal force: -5 at row {LINK_FIRST + 50} of b.csv (t={t:.6g} s)"), \
+        app.reason
+    assert b.read_text().splitlines()[LINK_FIRST + 50 - 1].split(";")[4] == "-5"
+    rows[cut + 50:cut + 60, 4] = 200.0
+    k = int(second[150])
+    rows[k:k + 10, 4] = -5.0
+    proc = open_profiled(tmp_path / "link.toml", [_link(tmp_path / "a.csv", rows[:cut]),
+                                                  _link(tmp_path / "b.csv", rows[cut:])])
+    assert proc.index[1].reason.startswith(f"negative normal force: -5 at row {LINK_FIRST + k} of a.csv "
+                                           f"(t={rows[k, 0]:.6g} s)"), proc.index[1].reason
+    assert proc.index[1].first_row == LINK_FIRST + int(second[0])
+
+
+def test_rows_of_a_profiled_export_are_the_lines_of_the_file_past_blank_lines(tmp_path):
+    """A blank line inside the data moved every later row by one from the line the message
+    named (the first row's line plus the index); now the row's own line."""
+    from modelgen.data import open_profiled
+
+    rows, _ = _procedure(n_app=1)
+    rows[200:210, 4] = -5.0
+    (tmp_path / "link.toml").write_text(LINK)
+    path = _link(tmp_path / "a.csv", rows, blank_after=(10, 20, 30))
+    reason = open_profiled(tmp_path / "link.toml", path).index[0].reason
+    line = LINK_FIRST + 200 + 3
+    assert reason.startswith(f"negative normal force: -5 at row {line} (t="), reason
+    assert path.read_text().splitlines()[line - 1].split(";")[4] == "-5"

@@ -25,6 +25,7 @@ from .export import Export, read_export
 from .options import ReadOptions
 from .profile import Profile, read_profile
 from .read import SIGNALS, Procedure, _check_readable, _summarise
+from .timegrid import FileLines
 
 
 def resolve_files(items, pattern: str = "*.csv") -> list[Path]:
@@ -100,8 +101,8 @@ class ProfiledProcedure(Procedure):
         self.file_counts: dict = {}
         self._empty: set = set()
         self.index = []
-        for app_id, arrays, first_row, source, meta, absent in self._pieces(record=True):
-            summary = _summarise(app_id, arrays, first_row, self.options, absent)
+        for app_id, arrays, lines, source, meta, absent in self._pieces(record=True):
+            summary = _summarise(app_id, arrays, lines, self.options, absent)
             summary.source, summary.metadata = source, meta
             self.index.append(summary)
         self._sha256 = None
@@ -110,21 +111,22 @@ class ProfiledProcedure(Procedure):
         return f"ProfiledProcedure({self.profile.name!r}, {len(self.files)} file(s), {len(self.index)} applications)"
 
     def _runs(self) -> Iterator[tuple[int, dict, int]]:
-        for app_id, arrays, first_row, *_ in self._pieces():
-            yield app_id, arrays, first_row
+        for app_id, arrays, lines, *_ in self._pieces():
+            yield app_id, arrays, lines.first
 
     def _pieces(self, record: bool = False):
-        """(id, arrays, first line, source, metadata, absent) of every application, in order.
-        With ``split = "column"`` the last application of a file and the first of the next
-        are one application when they have the same id and the time runs on from one to the
-        other (an export cut into files of so many rows): joined, its source names both."""
+        """(id, arrays, lines, source, metadata, absent) of every application, in order
+        (lines: the :class:`FileLines` of its rows). With ``split = "column"`` the last
+        application of a file and the first of the next are one application when they have
+        the same id and the time runs on from one to the other (an export cut into files of
+        so many rows): joined, its source names both, its messages each file's own line."""
         app_id, pending = 0, None
         for path in self.files:
             export = self._read(path)
             if record:
                 self.file_metadata[path.name] = export.metadata
-            pieces = [(arrays, first_row, label, f"{path.name}{label}", meta, absent)
-                      for arrays, first_row, label, meta, absent in self._applications(export)]
+            pieces = [(arrays, (path.name, lines), label, f"{path.name}{label}", meta, absent)
+                      for arrays, lines, label, meta, absent in self._applications(export)]
             if record:
                 self.file_counts[path.name] = len(pieces)
                 if not pieces:
@@ -134,16 +136,16 @@ class ProfiledProcedure(Procedure):
             elif pending is not None:
                 pieces[:1] = [_not_joined(pending, piece) for piece in pieces[:1]]
                 app_id += 1
-                yield (app_id, *pending[:1], pending[1], *pending[3:])
+                yield (app_id, pending[0], _lines(pending[1]), *pending[3:])
             pending = None
             if pieces and self.profile.split == "column":
                 pieces, pending = pieces[:-1], pieces[-1]
-            for arrays, first_row, _, source, meta, absent in pieces:
+            for arrays, lines, _, source, meta, absent in pieces:
                 app_id += 1
-                yield app_id, arrays, first_row, source, meta, absent
+                yield app_id, arrays, _lines(lines), source, meta, absent
         if pending is not None:
             app_id += 1
-            yield (app_id, *pending[:1], pending[1], *pending[3:])
+            yield (app_id, pending[0], _lines(pending[1]), *pending[3:])
 
     def _read(self, path: Path) -> Export:
         p = self.profile
@@ -175,7 +177,8 @@ class ProfiledProcedure(Procedure):
                                     source=str(path))
 
     def _applications(self, export: Export):
-        """(arrays, first line, label, metadata, absent) of each application of one export."""
+        """(arrays, lines, label, metadata, absent) of each application of one export (lines:
+        the file line of each row, int64 (n,))."""
         p = self.profile
         blocks = export.blocks
         if p.split == "file" and len(blocks) > 1:
@@ -193,7 +196,7 @@ class ProfiledProcedure(Procedure):
                 continue
             for part, sub in self._cut(values):
                 arrays, absent = self._signals({c: v[part] for c, v in values.items()})
-                yield arrays, int(lines[part][0]), label + sub, meta, absent
+                yield arrays, lines[part], label + sub, meta, absent
 
     def _cut(self, values: dict):
         """(index array, label) of each application inside one block."""
@@ -314,11 +317,21 @@ def _not_joined(before: tuple, after: tuple) -> tuple:
 
 
 def _joined(before: tuple, after: tuple) -> tuple:
-    """One application of two pieces (:func:`_continues`); its first line is the first piece's
-    (rows in its messages count on from there), its source names both files."""
+    """One application of two pieces (:func:`_continues`); its lines are each file's own
+    (its messages name the file: ``row 5 of b.csv``), its source names both files."""
     arrays = {k: np.concatenate([before[0][k], after[0][k]]) for k in before[0]}
     source = f"{before[3]} + {after[3]} (one application across two files)"
-    return arrays, before[1], before[2], source, before[4], before[5]
+    return arrays, _parts(before[1]) + _parts(after[1]), before[2], source, before[4], before[5]
+
+
+def _parts(lines) -> list:
+    """The (file name, lines) parts of a piece's lines (one part, or those of a joined piece)."""
+    return lines if isinstance(lines, list) else [lines]
+
+
+def _lines(lines) -> FileLines:
+    """The :class:`FileLines` of a piece: (file name, lines) or a list of them (joined)."""
+    return FileLines.join(_parts(lines))
 
 
 def _label(value) -> str:

@@ -33,6 +33,7 @@ import numpy as np
 
 from ..errors import DataFileError, UserError
 from .options import ReadOptions
+from .timegrid import FileLines
 from .validate import READER_COLUMNS, Preparation, apply_preparation, prepare_application
 
 #: documented columns and their units
@@ -1026,17 +1027,19 @@ def _concat(parts: list[dict]) -> dict:
     return {name: np.concatenate([p[name] for p in parts]) for name in SIGNALS}
 
 
-def _summarise(app_id: int, arrays: dict, first_row: int, options: ReadOptions,
+def _summarise(app_id: int, arrays: dict, first_row, options: ReadOptions,
                absent=()) -> ApplicationSummary:
     """Prepare one application (:mod:`.validate`) and keep its decisions and statistics of
-    the analysed samples (missing ones excluded)."""
+    the analysed samples (missing ones excluded). first_row: the first row's number, or the
+    :class:`~.timegrid.FileLines` of its rows (a reading profile)."""
     with np.errstate(over="ignore", invalid="ignore"):   # values near the float range: inf, no warning
         prep = prepare_application(arrays, first_row, options, absent)
         data = apply_preparation(arrays, prep)
         finite = {k: v[np.isfinite(v)] for k, v in data.items()}
         power = np.abs(data["normal_force"] * data["velocity"])
         power = power[np.isfinite(power)]
-        return _summary(app_id, arrays, first_row, prep, finite, power)
+        first = first_row.first if isinstance(first_row, FileLines) else first_row
+        return _summary(app_id, arrays, first, prep, finite, power)
 
 
 def _summary(app_id, arrays, first_row, prep, finite, power) -> ApplicationSummary:

@@ -39,10 +39,66 @@ GAP_FACTOR = 1.5
 GRID_TOLERANCE = 0.25
 
 
-def where(rows: np.ndarray, time: np.ndarray, k: int) -> str:
-    """``row R (t=T s)`` of sample ``k`` for messages (file rows counted from 1)."""
+class FileLines:
+    """The file line of each row of an application (int64 (n,)) and, for an application read
+    from more than one file (an export cut into files in the middle of a braking), the file
+    of each row: a message then names the file and its own line (``row 5 of b.csv``), where
+    counting on from the first file's line gave a row that is in no file. Indexed like an
+    array (a slice or an index array gives the lines of those rows)."""
+
+    #: lines below 2**40 per file (a key is file index * SPAN + line)
+    SPAN = 1 << 40
+
+    def __init__(self, keys: np.ndarray, files: tuple = ()):
+        self.keys = np.asarray(keys, dtype=np.int64)
+        self.files = tuple(files)
+
+    @classmethod
+    def join(cls, parts) -> FileLines:
+        """One application of ``parts``: (file name, lines (n,)) in order."""
+        names = tuple(name for name, _ in parts)
+        keys = np.concatenate([k * cls.SPAN + np.asarray(lines, dtype=np.int64)
+                               for k, (_, lines) in enumerate(parts)])
+        return cls(keys, names if len(names) > 1 else ())
+
+    @property
+    def size(self) -> int:
+        return int(self.keys.size)
+
+    @property
+    def first(self) -> int:
+        """The first row's line in its file."""
+        return int(self.keys[0] % self.SPAN) if self.keys.size else 0
+
+    def __len__(self) -> int:
+        return self.size
+
+    def __getitem__(self, index):
+        out = self.keys[index]
+        return FileLines(out, self.files) if isinstance(out, np.ndarray) else int(out)
+
+    def label(self, k: int) -> str:
+        """``row L`` (one file) or ``row L of FILE`` of row ``k``."""
+        key = int(self.keys[k])
+        if not self.files:
+            return f"row {key}"
+        return f"row {key % self.SPAN} of {self.files[key // self.SPAN]}"
+
+
+def row_numbers(first_row, lo: int, hi: int):
+    """The rows ``[lo, hi)`` of an application in messages: ``first_row`` (the first row's
+    number) plus the index, or the :class:`FileLines` of those rows."""
+    if isinstance(first_row, FileLines):
+        return first_row[lo:hi]
+    return first_row + np.arange(lo, hi, dtype=np.int64)
+
+
+def where(rows, time: np.ndarray, k: int) -> str:
+    """``row R (t=T s)`` of sample ``k`` for messages (file rows counted from 1; rows read
+    from several files, :class:`FileLines`: ``row R of FILE (t=T s)``)."""
     t = time[k] if np.isfinite(time[k]) else float("nan")
-    return f"row {int(rows[k])} (t={t:.6g} s)"
+    label = rows.label(k) if isinstance(rows, FileLines) else f"row {int(rows[k])}"
+    return f"{label} (t={t:.6g} s)"
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,7 @@ import numpy as np
 from .contact import Phase, force_offset, loaded_phase
 from .options import ReadOptions
 from .spikes import spikes
-from .timegrid import (GAP_FACTOR, GRID_TOLERANCE, ON_STAMP, TimeFrame, interpolate, interpolation,
+from .timegrid import (GAP_FACTOR, GRID_TOLERANCE, ON_STAMP, TimeFrame, interpolate, interpolation, row_numbers,
                        sampling_step, time_frame, where)
 
 __all__ = ["MIN_SAMPLES", "GAP_FACTOR", "GRID_TOLERANCE", "MU_RANGE", "ABSOLUTE_ZERO_C",
@@ -220,15 +220,17 @@ def _resampled(phase: dict, grid: tuple) -> dict:
     return out
 
 
-def _file_rows(prep: Preparation, first_row: int, frame: TimeFrame, time: np.ndarray | None = None) -> np.ndarray:
-    rows = first_row + prep.start + np.arange(prep.stop - prep.start, dtype=np.int64)
+def _file_rows(prep: Preparation, first_row, frame: TimeFrame, time: np.ndarray | None = None):
+    """The file row of each analysed sample (for messages): an inserted row has the row
+    after it, a resampled grid point the row at or before it."""
+    rows = row_numbers(first_row, prep.start, prep.stop)
     if frame.n_grid and time is not None:     # resampled: the file row at or before each grid point
         stamped = np.flatnonzero(np.isfinite(time[prep.start:prep.stop]))
         left, _ = interpolation(time[prep.start:prep.stop][stamped], frame.t0, frame.h, frame.n_grid)
         return rows[stamped][left]
     if frame.inserted_count.size:
         at = np.repeat(frame.inserted_at, frame.inserted_count)
-        rows = np.insert(rows, at, rows[at])
+        rows = rows[np.insert(np.arange(rows.size), at, at)]
     return rows
 
 
@@ -586,12 +588,14 @@ def _velocity_sign(prep: Preparation, arrays: dict) -> None:
                           "or rpm is read through a reading profile with its unit (docs/data.md)")
 
 
-def prepare_application(arrays: dict, first_row: int, options: ReadOptions | None = None,
+def prepare_application(arrays: dict, first_row, options: ReadOptions | None = None,
                         absent=()) -> Preparation:
     """Decide what of one application is analysed.
 
     arrays: column name -> float64 (n,) for the five signals; first_row: 1-based file row
-    of its first sample; absent: names of signals the source does not hold (all NaN, not
+    of its first sample (or the :class:`~.timegrid.FileLines` of every row, as a reading
+    profile reads them: blank lines, repeated headers and a second file inside); absent:
+    names of signals the source does not hold (all NaN, not
     checked; without a normal force every row is the loaded phase). Never raises for a
     problem of the data: a failed :class:`Preparation` carries the reason.
     """
@@ -611,7 +615,7 @@ def prepare_application(arrays: dict, first_row: int, options: ReadOptions | Non
     m = prep.stop - prep.start
     if m < MIN_SAMPLES:
         return prep.fail([_short_phase(arrays, phase, m, n, prep.absent)], _rate(sampling_step(time)))
-    rows = first_row + prep.start + np.arange(m, dtype=np.int64)
+    rows = row_numbers(first_row, prep.start, prep.stop)
     frame = time_frame(time[prep.start:prep.stop], rows, opts.max_gap)
     if isinstance(frame, list):
         return prep.fail(frame, _rate(sampling_step(time[prep.start:prep.stop])))
