@@ -181,3 +181,23 @@ def test_rows_of_a_profiled_export_are_the_lines_of_the_file_past_blank_lines(tm
     line = LINK_FIRST + 200 + 3
     assert reason.startswith(f"negative normal force: -5 at row {line} (t="), reason
     assert path.read_text().splitlines()[line - 1].split(";")[4] == "-5"
+
+
+# --- the options of run are documented where the study is --------------------------------------
+
+def test_every_option_of_run_is_in_the_options_table_of_the_study_docs():
+    """docs/study.md's table of the options of `modelgen run` lacked --average-step (and
+    --profile), which docs/identification.md and `run --help` name."""
+    import re
+    from pathlib import Path
+
+    import click
+
+    from modelgen.cli import cli
+
+    command = cli.get_command(click.Context(cli), "run")
+    text = (Path(__file__).parents[1] / "docs" / "study.md").read_text(encoding="utf-8")
+    table = text.split("\n## Options\n", 1)[1].split("\n## ", 1)[0]
+    named = set(re.findall(r"`(--[a-z][a-z-]*)", table)) | set(re.findall(r"/(--[a-z][a-z-]*)`", table))
+    options = {o for p in command.params for o in (*p.opts, *p.secondary_opts) if o.startswith("--")}
+    assert options - {"--help"} <= named, sorted(options - named)
