@@ -29,7 +29,7 @@ def _procedure(n_app=3, rate=100.0, seconds=4.0, seed=0, lead_s=0.3):
         v = np.full(t.size, 3.0)
         v[lead:lead + n] = 3.0 * (1 - 0.8 * tau / seconds)
         mu = rng.normal(0.0, 3.0, t.size)
-        level = 0.35 + 0.03 * k
+        level = 0.35 + 0.03 * (k % 5)
         mu[lead:lead + n] = level + (0.3 - level) * np.exp(-tau / 1.5) + rng.normal(0.0, 0.003, n)
         means.append(float(np.mean(mu[lead:lead + n])))
         temp = 60.0 + 10.0 * k + np.concatenate([np.zeros(lead), 20 * (1 - np.exp(-tau / 5)),
@@ -201,3 +201,31 @@ def test_every_option_of_run_is_in_the_options_table_of_the_study_docs():
     named = set(re.findall(r"`(--[a-z][a-z-]*)", table)) | set(re.findall(r"/(--[a-z][a-z-]*)`", table))
     options = {o for p in command.params for o in (*p.opts, *p.secondary_opts) if o.startswith("--")}
     assert options - {"--help"} <= named, sorted(options - named)
+
+
+# --- Parquet as pandas writes a channel that recorded nothing -------------------------------------
+
+def test_a_parquet_channel_of_the_null_type_is_missing_as_an_empty_csv_column(tmp_path, capsys):
+    """pandas writes a column of None only as Parquet's null type: the file was refused as
+    'column temperature is not numeric (type null)', while the same empty column in CSV is
+    read as missing (each application fails naming the channel). Now the same reading."""
+    import pandas as pd
+
+    rows, _ = _procedure()
+    frame = pd.DataFrame(rows, columns=HEADER.split(","))
+    frame["application"] = frame["application"].astype(int)
+    frame["temperature"] = None
+    frame.to_parquet(tmp_path / "n.parquet")
+    lines = [ln.split(",") for ln in _lines(rows)]
+    for fields in lines:
+        fields[3] = ""
+    (tmp_path / "n.csv").write_text("\n".join([HEADER] + [",".join(f) for f in lines]) + "\n")
+    parquet, csv = _info(capsys, tmp_path / "n.parquet"), _info(capsys, tmp_path / "n.csv")
+    reasons = [a["reason"] for a in parquet["applications"]]
+    assert reasons == [a["reason"] for a in csv["applications"]]
+    assert reasons == ["no temperature value in the loaded phase: all 400 row(s) empty, NaN or inf in that column"] * 3
+    frame["mu"] = None                                   # the id and time columns stay required numbers
+    frame["application"] = None
+    frame.to_parquet(tmp_path / "i.parquet")
+    err = _one_line(capsys, ["data", "info", tmp_path / "i.parquet"])
+    assert "column 'application' is not numeric (type null)" in err

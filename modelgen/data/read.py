@@ -462,6 +462,12 @@ def _numeric(batch_column) -> np.ndarray:
     return _to_numpy(batch_column).astype(np.float64, copy=False)
 
 
+def _all_missing(batch_column) -> np.ndarray:
+    """A Parquet column of the null type (a channel without one value, as pandas writes an
+    all-None column): every value missing (NaN), as an empty CSV column is read."""
+    return np.full(len(batch_column), np.nan)
+
+
 class _Seconds:
     """A Parquet timestamp or duration column (the time column) in float64 seconds since
     the file's first time stamp: the ticks are subtracted as integers first, so no
@@ -560,6 +566,8 @@ def _check_parquet_types(pf, mapping: dict[str, str], path: Path) -> None:
         if (pa.types.is_integer(typ) or pa.types.is_floating(typ) or pa.types.is_decimal(typ)
                 or (name == "time" and _is_temporal(typ))):
             continue
+        if pa.types.is_null(typ) and name not in ("time", "application"):
+            continue        # a channel without one value (pandas writes an all-None column so): all missing, as in CSV
         text = pa.types.is_string(typ) or pa.types.is_large_string(typ)
         if name == "application" and text:
             continue        # integer text ids (a column pandas kept as str), read exactly as in CSV (_ids)
@@ -586,7 +594,7 @@ def _parquet_readers(pf, schema, mapping: dict[str, str], path: Path) -> dict:
         if pa.types.is_dictionary(typ):
             typ = typ.value_type
         text = pa.types.is_string(typ) or pa.types.is_large_string(typ)
-        readers[name] = _text_numbers if text else _numeric
+        readers[name] = _text_numbers if text else _all_missing if pa.types.is_null(typ) else _numeric
     time = schema.field(mapping["time"]).type
     if _is_temporal(time):
         readers["time"] = _Seconds()
