@@ -229,3 +229,29 @@ def test_a_parquet_channel_of_the_null_type_is_missing_as_an_empty_csv_column(tm
     frame.to_parquet(tmp_path / "i.parquet")
     err = _one_line(capsys, ["data", "info", tmp_path / "i.parquet"])
     assert "column 'application' is not numeric (type null)" in err
+
+
+@pytest.mark.parametrize("marker", ["NA", "N/A", "#N/A", "NULL", "null", "n/a", "NaN", ""])
+def test_missing_value_markers_read_the_same_plain_and_through_a_profile(tmp_path, capsys, marker):
+    """A temperature cell written `NA` (R, a database) or `#N/A` (a spreadsheet) is a missing
+    value in a plain CSV; through a reading profile the same export was refused as 'column
+    Temp is not numeric: line 57 holds NA'. Now both read it as missing and bridge it: the
+    same samples, the same analysed means."""
+    from modelgen.data import open_procedure, open_profiled
+
+    rows, _ = _procedure()
+    lines = [ln.split(",") for ln in _lines(rows)]
+    for i in range(50, len(lines), 97):
+        lines[i][3] = marker
+    plain = tmp_path / "p.csv"
+    plain.write_text("\n".join([HEADER] + [",".join(f) for f in lines]) + "\n")
+    (tmp_path / "plain.toml").write_text(
+        '[file]\nseparator = ","\n[applications]\nsplit = "column"\ncolumn = "application"\n[columns]\n'
+        'time = { column = "time" }\nmu = { column = "mu" }\ntemperature = { column = "temperature" }\n'
+        'normal_force = { column = "normal_force" }\nvelocity = { column = "velocity" }\n')
+    a = list(open_procedure(plain).applications())
+    b = list(open_profiled(tmp_path / "plain.toml", plain).applications())
+    assert [x.status for x in a] == [x.status for x in b] == ["ok"] * 3
+    for x, y in zip(a, b):
+        assert np.count_nonzero(np.isnan(x.temperature)) == np.count_nonzero(np.isnan(y.temperature)) > 0
+        assert np.nanmean(x.temperature) == pytest.approx(np.nanmean(y.temperature), rel=1e-12)

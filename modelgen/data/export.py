@@ -17,6 +17,7 @@ Line numbers count from 1 (as an editor shows them). Problems raise
 from __future__ import annotations
 
 import csv
+import functools
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -97,9 +98,19 @@ def _separator(lines: list[str], wanted: list[str], given: str | None) -> tuple[
     return "", -1
 
 
+@functools.lru_cache(maxsize=1)
+def missing_markers() -> frozenset:
+    """The texts a plain CSV reads as a missing value (pyarrow's null values: an empty field,
+    ``NA``, ``N/A``, ``#N/A``, ``NULL``, ``null``, ``n/a``, ``NaN``, ...); an export read
+    through a reading profile reads them the same (``NA`` was 'not numeric' there only)."""
+    import pyarrow.csv as pcsv
+
+    return frozenset(pcsv.ConvertOptions().null_values)
+
+
 def _number(text: str, decimal: str) -> float:
     text = text.strip().strip('"')
-    if not text:
+    if text in missing_markers():
         return float("nan")
     if decimal == ",":
         text = text.replace(",", ".")
@@ -152,10 +163,11 @@ def _stamp_values(rows: list[list[str]], index: int, name: str, lines: list[int]
 def _column_values(rows: list[list[str]], index: int, decimal: str, name: str, lines: list[int],
                    path: Path) -> np.ndarray:
     texts = [r[index] for r in rows]
+    markers = missing_markers()
     try:
         if decimal == ",":
             texts = [t.replace(",", ".") for t in texts]
-        return np.array([t if t.strip().strip('"') else "nan" for t in texts], dtype=np.float64)
+        return np.array([t if t.strip().strip('"') not in markers else "nan" for t in texts], dtype=np.float64)
     except ValueError:
         for k, t in enumerate(texts):
             try:
