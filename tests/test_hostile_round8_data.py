@@ -255,3 +255,37 @@ def test_missing_value_markers_read_the_same_plain_and_through_a_profile(tmp_pat
     for x, y in zip(a, b):
         assert np.count_nonzero(np.isnan(x.temperature)) == np.count_nonzero(np.isnan(y.temperature)) > 0
         assert np.nanmean(x.temperature) == pytest.approx(np.nanmean(y.temperature), rel=1e-12)
+
+
+# --- one long application: the spike test's memory does not grow with it -------------------------
+
+def test_the_spike_test_of_a_long_noise_free_ramp_stays_in_bounded_memory(monkeypatch):
+    """A speed channel written as its set-point (a noise-free ramp of a stop) makes every
+    sample a spike candidate: the windows of all of them were copied at once, (n, 11)
+    float64 three times — 380 MB for one application of 1.2 million samples (data info of
+    a 2 min record at 10 kHz peaked at 668 MB, 358 MB now). Now in chunks; the mask is
+    the same as taken at once, spikes across chunk borders included."""
+    import tracemalloc
+
+    from modelgen.data import spikes as module
+
+    n = 1_200_000
+    ramp = 3.0 * (1.0 - 0.8 * np.arange(n) / n)
+    tracemalloc.start()
+    try:
+        base = tracemalloc.get_traced_memory()[0]
+        tracemalloc.reset_peak()
+        assert not module.spikes(ramp, 5, 8.0).any()
+        extra = tracemalloc.get_traced_memory()[1] - base
+    finally:
+        tracemalloc.stop()
+    assert extra < 100e6, extra          # 60 MB: the signal's own copies (spans, masks), not 380 MB
+    rng = np.random.default_rng(3)
+    x = 3.0 * (1.0 - 0.8 * np.arange(20_000) / 20_000)
+    hits = rng.choice(np.arange(20, 19_980), 40, replace=False)
+    x[hits] *= 1.5
+    x[1000:1003] = np.nan
+    whole = module.spikes(x, 5, 8.0)
+    monkeypatch.setattr(module, "CANDIDATE_CHUNK", 997)
+    assert np.array_equal(module.spikes(x, 5, 8.0), whole)
+    assert set(np.flatnonzero(whole)) == set(hits.tolist())

@@ -17,7 +17,9 @@ by the reader as missing samples (counted, never silently replaced).
 
 Cost: only samples whose window spans more than ``k * s_floor`` can be spikes (the span,
 max - min of each window, by log2(2h + 1) vectorised doubling steps); the medians are
-taken for those alone, so a noisy signal costs a few passes over its samples.
+taken for those alone, so a noisy signal costs a few passes over its samples; they are
+taken :data:`CANDIDATE_CHUNK` candidates at a time, so the memory does not grow with the
+application.
 """
 
 from __future__ import annotations
@@ -25,6 +27,12 @@ from __future__ import annotations
 import numpy as np
 
 from .contact import MAD_SIGMA
+
+
+#: candidates whose windows are taken at once: a signal where every sample is a candidate (a
+#: noise-free ramp, a set-point written as exact values) copied (n, 2h + 1) windows three
+#: times, 380 MB for one application of 1.2 million samples; in chunks a few MB
+CANDIDATE_CHUNK = 1 << 16
 
 
 def _median(values: np.ndarray) -> float:
@@ -78,9 +86,11 @@ def _spikes(values: np.ndarray, half_width: int, sigmas: float) -> np.ndarray:
     idx = np.flatnonzero(candidate)
     if not idx.size:
         return out
-    starts = np.clip(idx - half_width, 0, n - width)
-    windows = np.lib.stride_tricks.sliding_window_view(filled, width)[starts]
-    median = np.median(windows, axis=1)
-    local = MAD_SIGMA * np.median(np.abs(windows - median[:, None]), axis=1)
-    out[idx] = np.abs(filled[idx] - median) > sigmas * np.maximum(local, floor)
+    view = np.lib.stride_tricks.sliding_window_view(filled, width)
+    for lo in range(0, idx.size, CANDIDATE_CHUNK):     # the windows of a chunk at a time: bounded memory
+        part = idx[lo:lo + CANDIDATE_CHUNK]
+        windows = view[np.clip(part - half_width, 0, n - width)]
+        median = np.median(windows, axis=1)
+        local = MAD_SIGMA * np.median(np.abs(windows - median[:, None]), axis=1)
+        out[part] = np.abs(filled[part] - median) > sigmas * np.maximum(local, floor)
     return out
