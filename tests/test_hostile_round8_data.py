@@ -289,3 +289,23 @@ def test_the_spike_test_of_a_long_noise_free_ramp_stays_in_bounded_memory(monkey
     monkeypatch.setattr(module, "CANDIDATE_CHUNK", 997)
     assert np.array_equal(module.spikes(x, 5, 8.0), whole)
     assert set(np.flatnonzero(whole)) == set(hits.tolist())
+
+
+# --- a header that names its unit: the advice is the one that reads it ---------------------------
+
+@pytest.mark.parametrize("column,unit,expects", [("temperature [K]", "K", "°C"), ("temperature (°F)", "°F", "°C"),
+                                                 ("normal_force [kN]", "kN", "N"), ("time (min)", "min", "s")])
+def test_a_header_in_other_units_is_not_advised_a_mapping_that_is_refused(tmp_path, capsys, column, unit, expects):
+    """`temperature [K]` in the header: the message advised `--columns temperature=temperature
+    [K]`, and that mapping is refused for its unit. Now the first message names the unit and
+    the reading profile; a header in the reader's own unit (`time [s]`) keeps the mapping."""
+    rows, _ = _procedure(n_app=1)
+    name = column.split()[0]
+    path = _csv(tmp_path / "u.csv", rows, header=HEADER.replace(name, column, 1))
+    err = _one_line(capsys, ["data", "info", path])
+    assert f"'{column}' is that column in '{unit}', the reader expects {expects}" in err, err
+    assert "reading profile" in err and "--columns" not in err
+    seconds = _csv(tmp_path / "s.csv", rows, header=HEADER.replace("time", "time [s]", 1))
+    err = _one_line(capsys, ["data", "info", seconds])
+    assert "--columns time=time [s]" in err
+    assert main(["data", "info", "--columns", "time=time [s]", str(tmp_path / "s.csv")]) == 0

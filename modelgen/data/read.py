@@ -283,24 +283,31 @@ def _check_name_units(mapping: dict[str, str], path: Path) -> None:
     """A column whose name ends in a bracketed unit (``normal_force [kN]``, ``time (ms)``) is
     refused when that unit is not the reader's, as a units row is (:func:`_check_units`); a
     bracket that is not a unit pint reads (``T (disc)``) is part of the name."""
-    from . import units
-
     for name in COLUMNS:
         col = mapping[name]
-        found = _NAME_UNIT.search(col)
-        if name == "application" or not found or not found.group(1):
-            continue
-        unit = found.group(1)
-        if re.sub(r"\s", "", unit).lower() in {u.replace(" ", "") for u in CSV_UNITS[name]}:
-            continue
-        try:
-            units.parse(unit, "")
-        except UserError:
-            continue                     # not a unit: part of the column's name
-        if not units.same_unit(unit, units.TARGET_UNITS[name]):
+        unit = _other_name_unit(name, col)
+        if unit is not None:
             raise DataFileError(f"column {col!r} is in {unit!r} by its name; the reader expects "
                                 f"{_UNIT_SHOWN[name]}: convert the column, or read the file through a reading "
                                 f"profile, which converts units (docs/data.md)", source=str(path))
+
+
+def _other_name_unit(name: str, col: str) -> str | None:
+    """The unit at the end of the column name ``col`` read as ``name`` when it is a unit and
+    not the reader's (``K`` of ``temperature [K]``), else None."""
+    from . import units
+
+    found = _NAME_UNIT.search(col)
+    if name == "application" or not found or not found.group(1):
+        return None
+    unit = found.group(1)
+    if re.sub(r"\s", "", unit).lower() in {u.replace(" ", "") for u in CSV_UNITS[name]}:
+        return None
+    try:
+        units.parse(unit, "")
+    except UserError:
+        return None                      # not a unit: part of the column's name
+    return None if units.same_unit(unit, units.TARGET_UNITS[name]) else unit
 
 
 def _missing(mapping: dict[str, str], present: list[str], path: Path) -> None:
@@ -314,6 +321,10 @@ def _missing(mapping: dict[str, str], present: list[str], path: Path) -> None:
             near = _near_column(col, present)
             hint = (f" ('{near}' differs only in case, spaces, a unit or its Unicode form: --columns {name}={near})"
                     if near else "")
+            unit = _other_name_unit(name, near) if near else None
+            if unit is not None:         # mapped, it would be refused for its unit: say that first
+                hint = (f" ('{near}' is that column in {unit!r}, the reader expects {_UNIT_SHOWN[name]}: convert "
+                        "the column, or read the file through a reading profile, which converts units (docs/data.md))")
             hint = hint or _whitespace_hint(present)
             raise DataFileError(f"missing column {col!r}{mapped}; columns present: {shown}{hint}",
                                 source=str(path))
