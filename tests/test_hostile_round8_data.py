@@ -309,3 +309,22 @@ def test_a_header_in_other_units_is_not_advised_a_mapping_that_is_refused(tmp_pa
     err = _one_line(capsys, ["data", "info", seconds])
     assert "--columns time=time [s]" in err
     assert main(["data", "info", "--columns", "time=time [s]", str(tmp_path / "s.csv")]) == 0
+
+
+# --- exports concatenated into one plain file ----------------------------------------------------
+
+@pytest.mark.parametrize("sep", [",", ";"])
+def test_a_header_repeated_inside_a_plain_file_is_named_as_such(tmp_path, capsys, sep):
+    """Two exports concatenated (`cat a.csv b.csv`): refused as 'column time is not numeric:
+    row 691 holds time', which does not say what the line is. Now it names the repeated
+    header and the reading profile that reads such a file; the row is the data row (line
+    row + 1) that holds it."""
+    rows, _ = _procedure()
+    body = _lines(rows, sep=sep)
+    header = HEADER.replace(",", sep)
+    path = tmp_path / "cat.csv"
+    path.write_text("\n".join([header] + body[:690] + [header] + body[690:]) + "\n")
+    err = _one_line(capsys, ["data", "info", path])
+    assert "column 'time' is not numeric: row 691 holds 'time' (the header line again" in err, err
+    assert "reading profile" in err
+    assert path.read_text().splitlines()[691] == header

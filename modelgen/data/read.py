@@ -382,6 +382,10 @@ def _first_text(values, path: Path, col: str, row0: int = 0, decimal: str = ".")
         if _CLOCK.match(text):
             hint = (" (a clock time: a time column is read as seconds or as ISO 8601 date and time stamps, "
                     "2024-05-01 10:00:01.5)")
+        if text.strip().strip('"') == col:
+            hint = (" (the header line again: exports concatenated into one file? a plain file has one header; "
+                    "remove the repeated ones, or read the file through a reading profile, which reads each header "
+                    "as a block, docs/data.md)")
         raise DataFileError(f"column {col!r} is not numeric: row {row0 + k + 1} holds {shown}{hint}",
                             source=str(path))
 
