@@ -328,3 +328,26 @@ def test_a_header_repeated_inside_a_plain_file_is_named_as_such(tmp_path, capsys
     assert "column 'time' is not numeric: row 691 holds 'time' (the header line again" in err, err
     assert "reading profile" in err
     assert path.read_text().splitlines()[691] == header
+
+
+# --- a profiled export with an id cell left empty --------------------------------------------------
+
+@pytest.mark.parametrize("ids", ["numbers", "text"])
+def test_an_empty_id_cell_of_a_profiled_export_is_refused_not_a_new_application(tmp_path, capsys, ids):
+    """One empty `Nr` cell 240 rows into braking 2 cut it into three applications: 'Nr 2'
+    of 240 rows and 'Nr 2' of 219, both `ok` on their halves, and a failed 'Nr nan' of one
+    row (5 applications for 3). A plain file refuses a missing id; now the export too, in one
+    line naming the file, the column and the line."""
+    rows, _ = _procedure()
+    path = _link(tmp_path / "e.csv", rows)
+    lines = path.read_text(encoding="utf-8").splitlines()
+    k = LINK_FIRST - 1 + 700
+    for i in range(LINK_FIRST - 1, len(lines)):
+        fields = lines[i].split(";")
+        fields[1] = ("" if i == k else fields[1]) if ids == "numbers" else ("" if i == k else f"T-{fields[1]}")
+        lines[i] = ";".join(fields)
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    (tmp_path / "link.toml").write_text(LINK)
+    err = _one_line(capsys, ["data", "info", "--profile", tmp_path / "link.toml", path])
+    assert f"e.csv: column 'Nr' holds no application id at line {k + 1} (1 row(s) without one)" in err, err
+    assert lines[k].split(";")[1] == ""

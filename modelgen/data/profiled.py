@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import DataFileError, UserError
-from .export import Export, read_export
+from .export import Export, missing_markers, read_export
 from .options import ReadOptions
 from .profile import Profile, read_profile
 from .read import SIGNALS, Procedure, _check_readable, _summarise
@@ -194,6 +194,8 @@ class ProfiledProcedure(Procedure):
             if not lines.size:
                 self._empty.add(f"{export.path.name}{label}: a header without data rows (no application)")
                 continue
+            if p.split == "column":
+                _check_ids(values[p.split_column], lines, p.split_column, export.path)
             for part, sub in self._cut(values):
                 arrays, absent = self._signals({c: v[part] for c, v in values.items()})
                 yield arrays, lines[part], label + sub, meta, absent
@@ -332,6 +334,20 @@ def _parts(lines) -> list:
 def _lines(lines) -> FileLines:
     """The :class:`FileLines` of a piece: (file name, lines) or a list of them (joined)."""
     return FileLines.join(_parts(lines))
+
+
+def _check_ids(ids: np.ndarray, lines: np.ndarray, column: str, path: Path) -> None:
+    """Refuse a data row without an application id (an empty cell or a missing-value marker
+    in the id column), naming the file, the column and the line, as a plain file refuses a
+    missing id: a new application starts where the id changes, so one empty cell cut a
+    braking into two applications, each `ok` on its half, and a third of one row."""
+    missing = (np.isnan(ids) if ids.dtype != object
+               else np.array([v in missing_markers() for v in ids], dtype=bool))
+    if missing.any():
+        k = int(np.flatnonzero(missing)[0])
+        raise DataFileError(f"column {column!r} holds no application id at line {int(lines[k])} "
+                            f"({int(missing.sum())} row(s) without one): every data row needs its id",
+                            source=str(path))
 
 
 def _label(value) -> str:
