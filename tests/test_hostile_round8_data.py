@@ -351,3 +351,62 @@ def test_an_empty_id_cell_of_a_profiled_export_is_refused_not_a_new_application(
     err = _one_line(capsys, ["data", "info", "--profile", tmp_path / "link.toml", path])
     assert f"e.csv: column 'Nr' holds no application id at line {k + 1} (1 row(s) without one)" in err, err
     assert lines[k].split(";")[1] == ""
+
+
+# --- rows a profiled export holds outside its blocks are not dropped ------------------------------
+
+BLOCKS = """
+[file]
+separator = ";"
+[applications]
+split = "file"
+[columns]
+time = { column = "Zeit" }
+mu = { column = "Reibwert" }
+temperature = { column = "Temp", optional = true }
+normal_force = { column = "Fn" }
+velocity = { column = "v" }
+"""
+
+
+def _block_lines(rows, temperature=True):
+    cols = (0, 2, 3, 4, 5) if temperature else (0, 2, 4, 5)
+    return [";".join(f"{r[c]:.6g}" for c in cols) for r in rows]
+
+
+def test_a_second_header_of_other_columns_is_refused_not_its_rows_dropped(tmp_path, capsys):
+    """A braking logged on under a header without the optional temperature (the channel
+    switched off half-way): its 230 rows did not have the first header's shape, were kept as
+    'metadata after the last block', and the application was analysed `ok` on the 230 rows
+    before them ('230 rows in the file' of 460). Now one line naming the other header."""
+    rows, _ = _procedure(n_app=1)
+    half = len(rows) // 2
+    lines = (["Zeit;Reibwert;Temp;Fn;v"] + _block_lines(rows[:half]) + ["", "Zeit;Reibwert;Fn;v"]
+             + _block_lines(rows[half:], temperature=False))
+    path = tmp_path / "b.csv"
+    path.write_text("\n".join(lines) + "\n")
+    (tmp_path / "b.toml").write_text(BLOCKS)
+    err = _one_line(capsys, ["data", "info", "--profile", tmp_path / "b.toml", path])
+    assert f"b.csv: line {half + 3} is another header with the profile's columns (4 fields; the header at line 1 " \
+           "has 5)" in err, err
+
+
+def test_rows_cut_short_after_the_data_of_a_profiled_export_are_refused(tmp_path, capsys):
+    """The last rows cut short (a logger stopped mid-write, a column lost) were metadata of
+    the file, dropped without a word; a plain file refuses such a row. Now one line naming
+    the first of them and how many; a summary row of text stays metadata."""
+    rows, _ = _procedure(n_app=1)
+    lines = ["Zeit;Reibwert;Temp;Fn;v"] + _block_lines(rows[:-3]) + [";".join(x.split(";")[:3])
+                                                                     for x in _block_lines(rows[-3:])]
+    path = tmp_path / "c.csv"
+    path.write_text("\n".join(lines) + "\n")
+    (tmp_path / "b.toml").write_text(BLOCKS)
+    err = _one_line(capsys, ["data", "info", "--profile", tmp_path / "b.toml", path])
+    assert f"c.csv: line {len(rows) - 1} holds 3 numbers but is no data row of the header at line 1 (5 fields; " \
+           "3 such line(s) from there)" in err, err
+    path.write_text("\n".join(lines[:-3] + ["Mittelwert;0.41;80"]) + "\n")
+    from modelgen.data import open_profiled
+
+    proc = open_profiled(tmp_path / "b.toml", path)
+    assert proc.index[0].n_samples == len(rows) - 3
+    assert proc.file_metadata["c.csv"]["after the last block"] == {"text": ["Mittelwert;0.41;80"]}

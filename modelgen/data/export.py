@@ -215,16 +215,60 @@ def read_export(path: Path, wanted: list[str], optional: list[str], *, separator
             pending.append((i + 1, lines[i]))
             i += 1
             continue
+        _refuse_stray_rows(pending, header, first, wanted, sep, decimal, path)
         block, i = _block(lines, i, header, index, sep, decimal, units_row, path, clock, labels)
         block.metadata = metadata_of(pending)
         block.n_metadata_lines = sum(1 for _, text in pending if text.strip())
         pending = []
         blocks.append(block)
+    _refuse_stray_rows(pending, header, first, wanted, sep, decimal, path)
     _first_block_metadata(blocks, file_lines, file_meta)
     trailer = metadata_of(pending)
     if trailer:
         file_meta["after the last block"] = trailer
     return Export(path, sep, file_meta, blocks, stamps=bool(clock.get("stamps")))
+
+
+def _refuse_stray_rows(pending: list, header: list[str], first: int, wanted: list[str], sep: str, decimal: str,
+                       path: Path) -> None:
+    """Refuse lines after the first header that no block reads but that hold data: another
+    header with the profile's columns (a block of other columns: its rows do not have the
+    first header's shape), or a row of numbers only (two or more fields, every one a
+    number: a row cut short, rows under another header). Kept as metadata, they were
+    dropped without a word (half of an application, 230 of 460 rows, under a header
+    without its optional column). Summary rows (``Mittelwert;103,0``) hold text."""
+    for k, (line_no, text) in enumerate(pending):
+        if not text.strip():
+            continue
+        fields = _split(text, sep)
+        if fields != header and all(w in fields for w in wanted):
+            raise DataFileError(f"line {line_no} is another header with the profile's columns "
+                                f"({len(fields)} fields; the header at line {first + 1} has {len(header)}): "
+                                "its rows would not be read; export the blocks under one header, or as "
+                                "files of their own", source=str(path))
+        if len(fields) >= 2 and all(_is_number(f, decimal) for f in fields):
+            count = sum(1 for _, t in pending[k:] if t.strip() and _is_row_of_numbers(t, sep, decimal))
+            raise DataFileError(f"line {line_no} holds {len(fields)} numbers but is no data row of the header at "
+                                f"line {first + 1} ({len(header)} fields; {count} such line(s) from there): a row "
+                                "cut short, or rows under another header? they would not be read",
+                                source=str(path))
+
+
+def _is_number(text: str, decimal: str) -> bool:
+    """Whether a field is written as a number (an empty field or a missing-value marker is not)."""
+    text = text.strip().strip('"')
+    if text in missing_markers():
+        return False
+    try:
+        _number(text, decimal)
+    except ValueError:
+        return False
+    return True
+
+
+def _is_row_of_numbers(text: str, sep: str, decimal: str) -> bool:
+    fields = _split(text, sep)
+    return len(fields) >= 2 and all(_is_number(f, decimal) for f in fields)
 
 
 def _export_lines(path: Path, encoding: str) -> list[str]:
