@@ -410,3 +410,13 @@ def test_rows_cut_short_after_the_data_of_a_profiled_export_are_refused(tmp_path
     proc = open_profiled(tmp_path / "b.toml", path)
     assert proc.index[0].n_samples == len(rows) - 3
     assert proc.file_metadata["c.csv"]["after the last block"] == {"text": ["Mittelwert;0.41;80"]}
+
+
+def test_a_dos_end_of_file_mark_is_named_as_such(tmp_path, capsys):
+    """An old logger ends its file with Ctrl-Z (0x1a): refused as 'line 1382 has 1 field(s)',
+    which does not say what is on it (pyarrow shows it as '?'). Now the line and the mark."""
+    rows, _ = _procedure()
+    path = tmp_path / "z.csv"
+    path.write_bytes(("\r\n".join([HEADER] + _lines(rows)) + "\r\n").encode() + b"\x1a")
+    err = _one_line(capsys, ["data", "info", path])
+    assert f"line {len(rows) + 2} is a DOS end-of-file mark (Ctrl-Z, byte 0x1a)" in err, err

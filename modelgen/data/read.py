@@ -920,6 +920,9 @@ def _width_hint(path: Path, layout: tuple, exc: Exception) -> str:
                 if width is None:
                     width = len(row)
                 elif len(row) != width:
+                    if row == ["\x1a"]:
+                        return (f"; line {rows.line_num} is a DOS end-of-file mark (Ctrl-Z, byte 0x1a) of an old "
+                                "logger, no row: remove it")
                     return f"; line {rows.line_num} has {len(row)} field(s), the header {width}"
     except (OSError, csv.Error):
         return ""
