@@ -420,3 +420,19 @@ def test_a_dos_end_of_file_mark_is_named_as_such(tmp_path, capsys):
     path.write_bytes(("\r\n".join([HEADER] + _lines(rows)) + "\r\n").encode() + b"\x1a")
     err = _one_line(capsys, ["data", "info", path])
     assert f"line {len(rows) + 2} is a DOS end-of-file mark (Ctrl-Z, byte 0x1a)" in err, err
+
+
+def test_ids_out_of_test_order_are_not_advised_a_sort_that_reorders_the_procedure(tmp_path, capsys):
+    """Tests numbered 1, 3, 2 in the order they were run: the advice was 'sort the file by
+    application, then time', which puts test 2 before test 3 and changes what each
+    application carries over from the one before (the temperature, the law's states).
+    Now it says to renumber; a split application keeps the sort advice."""
+    rows, _ = _procedure()
+    ids = rows[:, 1].copy()
+    rows[ids == 2, 1], rows[ids == 3, 1] = 3, 2
+    err = _one_line(capsys, ["data", "info", _csv(tmp_path / "o.csv", rows)])
+    assert "applications out of order: 2 at row 921 after application 3" in err, err
+    assert "renumber them in that order" in err
+    rows[:, 1] = np.where(ids == 3, 1, ids)
+    err = _one_line(capsys, ["data", "info", _csv(tmp_path / "s.csv", rows)])
+    assert "rows of application 1 are not contiguous" in err and "(sort the file by application, then time)" in err

@@ -1033,11 +1033,16 @@ def iter_runs(path: Path, fmt: str, mapping: dict[str, str]) -> Iterator[tuple[i
                 if current is not None:
                     yield current, _concat(pending), start
                 if app_id <= last:
+                    split = app_id in seen
                     what = (f"rows of application {app_id} are not contiguous: it appears again"
-                            if app_id in seen else f"applications out of order: {app_id}")
-                    raise DataFileError(
-                        f"{what} at row {row0 + lo + 1} after application {current} "
-                        f"(sort the file by application, then time)", source=str(path))
+                            if split else f"applications out of order: {app_id}")
+                    advice = ("sort the file by application, then time" if split else
+                              "the ids must increase down the file: where they are not the order the tests were "
+                              "run in, renumber them in that order (sorting by id would reorder the procedure and "
+                              "what each application carries over from the one before); else sort the file by "
+                              "application, then time")
+                    raise DataFileError(f"{what} at row {row0 + lo + 1} after application {current} ({advice})",
+                                        source=str(path))
                 seen.add(app_id)
                 pending, current, start, last = [], app_id, row0 + lo + 1, app_id
             pending.append({name: batch[name][lo:hi] for name in SIGNALS})
