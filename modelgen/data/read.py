@@ -33,6 +33,7 @@ import numpy as np
 
 from ..errors import DataFileError, UserError
 from .options import ReadOptions
+from .timegrid import FileLines
 from .validate import READER_COLUMNS, Preparation, apply_preparation, prepare_application
 
 #: documented columns and their units
@@ -282,24 +283,31 @@ def _check_name_units(mapping: dict[str, str], path: Path) -> None:
     """A column whose name ends in a bracketed unit (``normal_force [kN]``, ``time (ms)``) is
     refused when that unit is not the reader's, as a units row is (:func:`_check_units`); a
     bracket that is not a unit pint reads (``T (disc)``) is part of the name."""
-    from . import units
-
     for name in COLUMNS:
         col = mapping[name]
-        found = _NAME_UNIT.search(col)
-        if name == "application" or not found or not found.group(1):
-            continue
-        unit = found.group(1)
-        if re.sub(r"\s", "", unit).lower() in {u.replace(" ", "") for u in CSV_UNITS[name]}:
-            continue
-        try:
-            units.parse(unit, "")
-        except UserError:
-            continue                     # not a unit: part of the column's name
-        if not units.same_unit(unit, units.TARGET_UNITS[name]):
+        unit = _other_name_unit(name, col)
+        if unit is not None:
             raise DataFileError(f"column {col!r} is in {unit!r} by its name; the reader expects "
                                 f"{_UNIT_SHOWN[name]}: convert the column, or read the file through a reading "
                                 f"profile, which converts units (docs/data.md)", source=str(path))
+
+
+def _other_name_unit(name: str, col: str) -> str | None:
+    """The unit at the end of the column name ``col`` read as ``name`` when it is a unit and
+    not the reader's (``K`` of ``temperature [K]``), else None."""
+    from . import units
+
+    found = _NAME_UNIT.search(col)
+    if name == "application" or not found or not found.group(1):
+        return None
+    unit = found.group(1)
+    if re.sub(r"\s", "", unit).lower() in {u.replace(" ", "") for u in CSV_UNITS[name]}:
+        return None
+    try:
+        units.parse(unit, "")
+    except UserError:
+        return None                      # not a unit: part of the column's name
+    return None if units.same_unit(unit, units.TARGET_UNITS[name]) else unit
 
 
 def _missing(mapping: dict[str, str], present: list[str], path: Path) -> None:
@@ -313,6 +321,10 @@ def _missing(mapping: dict[str, str], present: list[str], path: Path) -> None:
             near = _near_column(col, present)
             hint = (f" ('{near}' differs only in case, spaces, a unit or its Unicode form: --columns {name}={near})"
                     if near else "")
+            unit = _other_name_unit(name, near) if near else None
+            if unit is not None:         # mapped, it would be refused for its unit: say that first
+                hint = (f" ('{near}' is that column in {unit!r}, the reader expects {_UNIT_SHOWN[name]}: convert "
+                        "the column, or read the file through a reading profile, which converts units (docs/data.md))")
             hint = hint or _whitespace_hint(present)
             raise DataFileError(f"missing column {col!r}{mapped}; columns present: {shown}{hint}",
                                 source=str(path))
@@ -370,6 +382,10 @@ def _first_text(values, path: Path, col: str, row0: int = 0, decimal: str = ".")
         if _CLOCK.match(text):
             hint = (" (a clock time: a time column is read as seconds or as ISO 8601 date and time stamps, "
                     "2024-05-01 10:00:01.5)")
+        if text.strip().strip('"') == col:
+            hint = (" (the header line again: exports concatenated into one file? a plain file has one header; "
+                    "remove the repeated ones, or read the file through a reading profile, which reads each header "
+                    "as a block, docs/data.md)")
         raise DataFileError(f"column {col!r} is not numeric: row {row0 + k + 1} holds {shown}{hint}",
                             source=str(path))
 
@@ -459,6 +475,12 @@ def _to_numpy(values) -> np.ndarray:
 
 def _numeric(batch_column) -> np.ndarray:
     return _to_numpy(batch_column).astype(np.float64, copy=False)
+
+
+def _all_missing(batch_column) -> np.ndarray:
+    """A Parquet column of the null type (a channel without one value, as pandas writes an
+    all-None column): every value missing (NaN), as an empty CSV column is read."""
+    return np.full(len(batch_column), np.nan)
 
 
 class _Seconds:
@@ -559,6 +581,8 @@ def _check_parquet_types(pf, mapping: dict[str, str], path: Path) -> None:
         if (pa.types.is_integer(typ) or pa.types.is_floating(typ) or pa.types.is_decimal(typ)
                 or (name == "time" and _is_temporal(typ))):
             continue
+        if pa.types.is_null(typ) and name not in ("time", "application"):
+            continue        # a channel without one value (pandas writes an all-None column so): all missing, as in CSV
         text = pa.types.is_string(typ) or pa.types.is_large_string(typ)
         if name == "application" and text:
             continue        # integer text ids (a column pandas kept as str), read exactly as in CSV (_ids)
@@ -585,7 +609,7 @@ def _parquet_readers(pf, schema, mapping: dict[str, str], path: Path) -> dict:
         if pa.types.is_dictionary(typ):
             typ = typ.value_type
         text = pa.types.is_string(typ) or pa.types.is_large_string(typ)
-        readers[name] = _text_numbers if text else _numeric
+        readers[name] = _text_numbers if text else _all_missing if pa.types.is_null(typ) else _numeric
     time = schema.field(mapping["time"]).type
     if _is_temporal(time):
         readers["time"] = _Seconds()
@@ -896,6 +920,9 @@ def _width_hint(path: Path, layout: tuple, exc: Exception) -> str:
                 if width is None:
                     width = len(row)
                 elif len(row) != width:
+                    if row == ["\x1a"]:
+                        return (f"; line {rows.line_num} is a DOS end-of-file mark (Ctrl-Z, byte 0x1a) of an old "
+                                "logger, no row: remove it")
                     return f"; line {rows.line_num} has {len(row)} field(s), the header {width}"
     except (OSError, csv.Error):
         return ""
@@ -1006,11 +1033,16 @@ def iter_runs(path: Path, fmt: str, mapping: dict[str, str]) -> Iterator[tuple[i
                 if current is not None:
                     yield current, _concat(pending), start
                 if app_id <= last:
+                    split = app_id in seen
                     what = (f"rows of application {app_id} are not contiguous: it appears again"
-                            if app_id in seen else f"applications out of order: {app_id}")
-                    raise DataFileError(
-                        f"{what} at row {row0 + lo + 1} after application {current} "
-                        f"(sort the file by application, then time)", source=str(path))
+                            if split else f"applications out of order: {app_id}")
+                    advice = ("sort the file by application, then time" if split else
+                              "the ids must increase down the file: where they are not the order the tests were "
+                              "run in, renumber them in that order (sorting by id would reorder the procedure and "
+                              "what each application carries over from the one before); else sort the file by "
+                              "application, then time")
+                    raise DataFileError(f"{what} at row {row0 + lo + 1} after application {current} ({advice})",
+                                        source=str(path))
                 seen.add(app_id)
                 pending, current, start, last = [], app_id, row0 + lo + 1, app_id
             pending.append({name: batch[name][lo:hi] for name in SIGNALS})
@@ -1026,17 +1058,19 @@ def _concat(parts: list[dict]) -> dict:
     return {name: np.concatenate([p[name] for p in parts]) for name in SIGNALS}
 
 
-def _summarise(app_id: int, arrays: dict, first_row: int, options: ReadOptions,
+def _summarise(app_id: int, arrays: dict, first_row, options: ReadOptions,
                absent=()) -> ApplicationSummary:
     """Prepare one application (:mod:`.validate`) and keep its decisions and statistics of
-    the analysed samples (missing ones excluded)."""
+    the analysed samples (missing ones excluded). first_row: the first row's number, or the
+    :class:`~.timegrid.FileLines` of its rows (a reading profile)."""
     with np.errstate(over="ignore", invalid="ignore"):   # values near the float range: inf, no warning
         prep = prepare_application(arrays, first_row, options, absent)
         data = apply_preparation(arrays, prep)
         finite = {k: v[np.isfinite(v)] for k, v in data.items()}
         power = np.abs(data["normal_force"] * data["velocity"])
         power = power[np.isfinite(power)]
-        return _summary(app_id, arrays, first_row, prep, finite, power)
+        first = first_row.first if isinstance(first_row, FileLines) else first_row
+        return _summary(app_id, arrays, first, prep, finite, power)
 
 
 def _summary(app_id, arrays, first_row, prep, finite, power) -> ApplicationSummary:

@@ -33,7 +33,7 @@ import numpy as np
 from .contact import Phase, force_offset, loaded_phase
 from .options import ReadOptions
 from .spikes import spikes
-from .timegrid import (GAP_FACTOR, GRID_TOLERANCE, ON_STAMP, TimeFrame, interpolate, interpolation,
+from .timegrid import (GAP_FACTOR, GRID_TOLERANCE, ON_STAMP, TimeFrame, interpolate, interpolation, row_numbers,
                        sampling_step, time_frame, where)
 
 __all__ = ["MIN_SAMPLES", "GAP_FACTOR", "GRID_TOLERANCE", "MU_RANGE", "ABSOLUTE_ZERO_C",
@@ -220,15 +220,17 @@ def _resampled(phase: dict, grid: tuple) -> dict:
     return out
 
 
-def _file_rows(prep: Preparation, first_row: int, frame: TimeFrame, time: np.ndarray | None = None) -> np.ndarray:
-    rows = first_row + prep.start + np.arange(prep.stop - prep.start, dtype=np.int64)
+def _file_rows(prep: Preparation, first_row, frame: TimeFrame, time: np.ndarray | None = None):
+    """The file row of each analysed sample (for messages): an inserted row has the row
+    after it, a resampled grid point the row at or before it."""
+    rows = row_numbers(first_row, prep.start, prep.stop)
     if frame.n_grid and time is not None:     # resampled: the file row at or before each grid point
         stamped = np.flatnonzero(np.isfinite(time[prep.start:prep.stop]))
         left, _ = interpolation(time[prep.start:prep.stop][stamped], frame.t0, frame.h, frame.n_grid)
         return rows[stamped][left]
     if frame.inserted_count.size:
         at = np.repeat(frame.inserted_at, frame.inserted_count)
-        rows = np.insert(rows, at, rows[at])
+        rows = rows[np.insert(np.arange(rows.size), at, at)]
     return rows
 
 
@@ -491,12 +493,68 @@ def _short_phase_note() -> str:
 
 def _time_base_notes(prep: Preparation, time: np.ndarray, h: float) -> None:
     """Note an application whose time column may not be in seconds: sampled at a step of
-    :data:`SLOW_STEP_S` or more (milliseconds read as seconds), or loaded for less than
-    :data:`SHORT_PHASE_S` (minutes or hours read as seconds)."""
+    :data:`SLOW_STEP_S` or more (milliseconds read as seconds), loaded for less than
+    :data:`SHORT_PHASE_S` (minutes or hours read as seconds), or sampled at 1/60 or 1/3600
+    of a logger's step (:func:`_minutes_step_note`: minutes or hours read as seconds where
+    the braking lasts long enough not to look short)."""
     if h >= SLOW_STEP_S:
         prep.notes.append(_slow_step_note(h))
     if float(np.nanmax(time) - np.nanmin(time)) < SHORT_PHASE_S:
         prep.notes.append(_short_phase_note())
+    else:
+        note = _minutes_step_note(h)
+        if note:
+            prep.notes.append(note)
+
+
+#: relative tolerance within which a sampling step is a logger's step (a logger's clock runs
+#: within 10**-4 of its nominal rate: the CETR exports' least-squares step is 0.0199988 s)
+LOGGER_STEP_TOLERANCE = 1e-3
+#: mantissas of a logger's sampling step in seconds (1, 2, 2.5, 4 or 5 times a power of ten:
+#: 1 kHz, 500, 400, 250, 200, 100, 50, 25, 20, 10 Hz, ...)
+LOGGER_STEP_MANTISSAS = (1.0, 2.0, 2.5, 4.0, 5.0, 10.0)
+#: rates (Hz) of video and mains-synchronous loggers, a logger's rates as well (an honest
+#: 60 Hz record is not 1 Hz in minutes)
+FRAME_RATES_HZ = (24.0, 25.0, 30.0, 48.0, 50.0, 60.0, 120.0, 240.0)
+#: time units whose step, read as seconds, is 1/factor of a logger's step: (factor, unit)
+COARSE_TIME_UNITS = ((60.0, "min"), (3600.0, "h"))
+#: the longest logger's step (s) 1/60 of which is suspected: a logger slower than 5 Hz in
+#: minutes reads as less than 300 Hz, among the frame and mains rates of honest loggers
+MINUTES_STEP_MAX_S = 0.2
+
+
+def logger_step(h: float) -> float | None:
+    """The logger's sampling step (s) within :data:`LOGGER_STEP_TOLERANCE` of ``h`` — a
+    mantissa of :data:`LOGGER_STEP_MANTISSAS` times a power of ten, ``2**-n`` (1024 Hz),
+    or 1 / a rate of :data:`FRAME_RATES_HZ` — or None."""
+    if not (np.isfinite(h) and h > 0):
+        return None
+    decade = 10.0 ** np.floor(np.log10(h))
+    candidates = [m * decade for m in LOGGER_STEP_MANTISSAS]
+    candidates.append(2.0 ** np.round(np.log2(h)))
+    candidates += [1.0 / f for f in FRAME_RATES_HZ]
+    best = min(candidates, key=lambda c: abs(h / c - 1.0))
+    return float(best) if abs(h / best - 1.0) <= LOGGER_STEP_TOLERANCE else None
+
+
+def _minutes_step_note(h: float) -> str | None:
+    """The note on an application sampled at a step that is no logger's but 1/60 (1/3600) of
+    one: a 100 Hz record with its time in minutes reads as 6 kHz (1/6000 s), and a braking of
+    60 s or more as 1 s or more — long enough to pass as a braking, while every time constant
+    a law is fitted with comes out 60 times too short. The step is the only trace: a logger's
+    step is a round number of seconds (:func:`logger_step`), 1/6000 s is not, 60 times it is.
+    An honest record at such a rate (300, 600 Hz, 1.2, 1.5, 3, 6 kHz, ...) gets the note too;
+    it says what was read, and how a column in minutes is read."""
+    if logger_step(h) is not None:
+        return None
+    for factor, unit in COARSE_TIME_UNITS:
+        step = logger_step(factor * h)
+        if step is not None and step <= MINUTES_STEP_MAX_S:
+            return (f"{SLOW_STEP_NOTE_START}{step / factor:.4g} s ({factor / step:.4g} Hz), 1/{factor:g} of a "
+                    f"logger's step of {step:g} s ({1.0 / step:.4g} Hz), the time column read in seconds: a column "
+                    f"in {'minutes' if unit == 'min' else 'hours'} is read through a reading profile with the time "
+                    f"unit \"{unit}\" (docs/data.md)")
+    return None
 
 
 def _slow_step_note(h: float) -> str:
@@ -530,12 +588,14 @@ def _velocity_sign(prep: Preparation, arrays: dict) -> None:
                           "or rpm is read through a reading profile with its unit (docs/data.md)")
 
 
-def prepare_application(arrays: dict, first_row: int, options: ReadOptions | None = None,
+def prepare_application(arrays: dict, first_row, options: ReadOptions | None = None,
                         absent=()) -> Preparation:
     """Decide what of one application is analysed.
 
     arrays: column name -> float64 (n,) for the five signals; first_row: 1-based file row
-    of its first sample; absent: names of signals the source does not hold (all NaN, not
+    of its first sample (or the :class:`~.timegrid.FileLines` of every row, as a reading
+    profile reads them: blank lines, repeated headers and a second file inside); absent:
+    names of signals the source does not hold (all NaN, not
     checked; without a normal force every row is the loaded phase). Never raises for a
     problem of the data: a failed :class:`Preparation` carries the reason.
     """
@@ -555,7 +615,7 @@ def prepare_application(arrays: dict, first_row: int, options: ReadOptions | Non
     m = prep.stop - prep.start
     if m < MIN_SAMPLES:
         return prep.fail([_short_phase(arrays, phase, m, n, prep.absent)], _rate(sampling_step(time)))
-    rows = first_row + prep.start + np.arange(m, dtype=np.int64)
+    rows = row_numbers(first_row, prep.start, prep.stop)
     frame = time_frame(time[prep.start:prep.stop], rows, opts.max_gap)
     if isinstance(frame, list):
         return prep.fail(frame, _rate(sampling_step(time[prep.start:prep.stop])))
