@@ -7,7 +7,9 @@ A matrix mechanics file describes a linearised structure by FE matrices (see
     [parameters]  as in every model file
     [definitions] scalar shorthands (parameters, earlier definitions, the coefficient)
     [matrices]    name = "file.mat:variable" | "file.mtx" | "file.npz" | "file.npz:member" | "file.npy"
-    [symmetry]    symmetric = [...], skew = [...], tolerance = 1e-10   (optional checks)
+    [symmetry]    symmetric = [...], skew = [...], tolerance = 1e-10   (optional checks);
+                  triangle = [...] (files storing one triangle of a symmetric matrix: mirrored);
+                  triangular = [...] (matrices triangular as written: not taken for one triangle)
     [assembly]    M, D, K: expressions affine in the matrices
     [friction]    coefficient = "mu"; force = affine vector expression (df/dmu, optional)
     [contact.Q]   value (operating point), displacement, velocity (row vectors; optional)
@@ -99,6 +101,12 @@ class MatrixMechanicsSpec:
     #: ``[analysis] sensitivity``: parameter -> alternative values (tuple of floats) of an
     #: assumed parameter; the study reports P(stable) at each (:mod:`modelgen.fe.study`)
     sensitivity: dict = field(default_factory=dict)
+    #: ``[symmetry] triangle``: matrices whose file stores one triangle of a symmetric matrix
+    #: (mirrored when read, :func:`modelgen.fe.system.one_triangle`)
+    triangle: tuple[str, ...] = ()
+    #: ``[symmetry] triangular``: matrices that are triangular as written (not refused as one
+    #: triangle of a symmetric matrix)
+    triangular: tuple[str, ...] = ()
 
 
 # --------------------------------------------------------------------------- mechanics
@@ -128,7 +136,7 @@ def read_matrix_mechanics(path: Path) -> MatrixMechanicsSpec:
     scalars = set(names)
 
     matrices = _matrix_table(file, names)
-    symmetric, skew, tolerance = _symmetry(file, matrices)
+    symmetric, skew, tolerance, triangle, triangular = _symmetry(file, matrices)
     assembly = _assembly(file, scalars, matrices)
     contact = _contact(file, scalars, names, matrices)
     force = None
@@ -138,7 +146,8 @@ def read_matrix_mechanics(path: Path) -> MatrixMechanicsSpec:
     validity = file.conditions(scalars | set(contact), set())
     return MatrixMechanicsSpec(name, file.text(head, "title", "mechanics", False, name), path, parameters,
                                definitions, matrices, symmetric, skew, tolerance, assembly, coefficient, force,
-                               contact, validity, region, file.doc, ranges, assumptions, sensitivity)
+                               contact, validity, region, file.doc, ranges, assumptions, sensitivity,
+                               triangle, triangular)
 
 
 def _matrix_table(file: ModelFile, names: set[str]) -> dict[str, str]:
@@ -157,11 +166,11 @@ def _matrix_table(file: ModelFile, names: set[str]) -> dict[str, str]:
     return out
 
 
-def _symmetry(file: ModelFile, matrices: dict) -> tuple[tuple, tuple, float]:
+def _symmetry(file: ModelFile, matrices: dict) -> tuple[tuple, tuple, float, tuple, tuple]:
     table = file.table("symmetry")
-    file.unknown_keys(table, {"symmetric", "skew", "tolerance"}, "symmetry")
+    file.unknown_keys(table, {"symmetric", "skew", "tolerance", "triangle", "triangular"}, "symmetry")
     lists = []
-    for key in ("symmetric", "skew"):
+    for key in ("symmetric", "skew", "triangle", "triangular"):
         value = table.get(key, [])
         if not isinstance(value, list) or not all(isinstance(item, str) for item in value):
             raise file.fail(f"symmetry.{key}", "expected an array of matrix names")
@@ -169,15 +178,18 @@ def _symmetry(file: ModelFile, matrices: dict) -> tuple[tuple, tuple, float]:
             if item not in matrices:
                 raise file.fail(f"symmetry.{key}", f"unknown matrix {item!r} (matrices: {', '.join(matrices)})")
         lists.append(tuple(value))
-    both = set(lists[0]) & set(lists[1])
-    if both:
-        raise file.fail("symmetry", f"{sorted(both)[0]!r} is declared both symmetric and skew")
+    for (a, b), (first, second) in {(0, 1): ("symmetric", "skew"), (1, 2): ("skew", "one triangle of a symmetric "
+                                    "matrix (triangle)"), (2, 3): ("one triangle (triangle)", "triangular"),
+                                    (0, 3): ("symmetric", "triangular")}.items():
+        both = set(lists[a]) & set(lists[b])
+        if both:
+            raise file.fail("symmetry", f"{sorted(both)[0]!r} is declared both {first} and {second}")
     tolerance = DEFAULT_SYMMETRY_TOLERANCE
     if "tolerance" in table:
         tolerance = file.number(table["tolerance"], "symmetry.tolerance")
         if tolerance < 0:
             raise file.fail("symmetry.tolerance", f"must be >= 0, got {tolerance}")
-    return lists[0], lists[1], tolerance
+    return lists[0], lists[1], tolerance, lists[2], lists[3]
 
 
 def _affine(file: ModelFile, value, where: str, scalars: set[str], matrices: dict) -> Affine:

@@ -497,6 +497,7 @@ def _read_all(mech) -> dict[str, sp.csr_matrix]:
     out = {}
     for name, reference in mech.matrices.items():
         out[name] = read_matrix(reference, mech.path.parent, source=str(mech.path), key=f"matrices.{name}")
+    _triangles(mech, out)
     for names, sign, kind in ((mech.symmetric, 1, "symmetric"), (mech.skew, -1, "skew-symmetric")):
         for name in names:
             A = out[name]
@@ -509,6 +510,61 @@ def _read_all(mech) -> dict[str, sp.csr_matrix]:
                                      f"/max|A| = {defect:.3g} > tolerance {mech.symmetry_tolerance:g}",
                                      source=str(mech.path))
     return out
+
+
+def one_triangle(A: sp.csr_matrix) -> str | None:
+    """``"upper"`` or ``"lower"`` when ``A`` looks like one triangle of a symmetric matrix (square,
+    more than one row, a nonzero diagonal entry in more than half of its rows, and every one of its
+    off-diagonal entries, at least one, on that side of the diagonal); else None. A sparse export
+    that stores a symmetric matrix's upper triangle only (as Matrix Market and Harwell-Boeing
+    files do) read as written is a triangular matrix with other eigenvalues: a pad-on-ring brake
+    stored so read 'stable' (max Re -1.25 1/s) where it flutters at +2.38 1/s."""
+    n = A.shape[0]
+    if A.shape[1] != n or n < 2:
+        return None
+    coo = A.tocoo()
+    off = coo.row != coo.col
+    if not off.any() or np.count_nonzero(A.diagonal()) * 2 <= n:
+        return None
+    above = int(np.count_nonzero(coo.row[off] < coo.col[off]))
+    if above == int(off.sum()):
+        return "upper"
+    return "lower" if above == 0 else None
+
+
+def _triangles(mech, matrices: dict) -> None:
+    """Mirror the matrices ``[symmetry] triangle`` names (one triangle stored: ``A + Aᵀ - diag A``)
+    and refuse, in one line naming it, any other matrix of the assembly that holds one triangle
+    only (:func:`one_triangle`), unless ``[symmetry] triangular`` says it is triangular as written."""
+    def fail(name, message):
+        return ModelFileError(f"key 'matrices.{name}': {mech.matrices[name]!r} {message}", source=str(mech.path))
+
+    for name in mech.triangle:
+        A = matrices[name]
+        if A.shape[0] != A.shape[1]:
+            raise fail(name, f"is declared one triangle of a symmetric matrix ([symmetry] triangle) but has shape "
+                             f"{A.shape}")
+        lower, upper = sp.tril(A, -1), sp.triu(A, 1)
+        if lower.nnz and upper.nnz:
+            raise fail(name, f"is declared one triangle of a symmetric matrix ([symmetry] triangle) but holds "
+                             f"{upper.nnz} entries above the diagonal and {lower.nnz} below: a file storing both "
+                             "triangles is the whole matrix (remove it from [symmetry] triangle)")
+        matrices[name] = sp.csr_matrix(A + (lower + upper).T)
+        matrices[name].sort_indices()
+    used = {m for key in ("M", "D", "K") for m in mech.assembly[key].terms}
+    for name in mech.matrices:
+        if name not in used or name in mech.triangle or name in mech.triangular:
+            continue
+        side = one_triangle(matrices[name])
+        if side is not None:
+            A = matrices[name]
+            count = sp.triu(A, 1).nnz if side == "upper" else sp.tril(A, -1).nnz
+            here, other = ("above", "below") if side == "upper" else ("below", "above")
+            raise fail(name, f"holds only its {side} triangle ({count} entries {here} the diagonal, none {other}, "
+                             "the diagonal set): a symmetric matrix stored as one "
+                             "triangle reads as a triangular matrix whose eigenvalues are not the structure's; "
+                             f"add it to [symmetry] triangle = [{name!r}] to have it mirrored, or to [symmetry] "
+                             "triangular if it is triangular as written")
 
 
 def _dimension(mech, matrices) -> int:
