@@ -57,6 +57,13 @@ from .evaluator import MatrixEvaluator, max_real_of, resolve_region
 
 CHUNK = 256
 SINGULAR_MASS = 1e-12
+#: a set's coefficient lies outside the snapshots' range when beyond it by more than this
+#: fraction of the range's largest magnitude (round-off of equal values is inside)
+TRAINED_SLACK = 1e-9
+
+
+class ExtrapolationWarning(UserWarning):
+    """A reduced model evaluated at parameter sets beyond those its snapshots span."""
 
 
 @dataclass
@@ -262,9 +269,76 @@ class ReducedEvaluator(MatrixEvaluator):
         self.tracked = {"sets": 0, "accepted": 0}
         self._counts: list = []
         self._mass: dict = {}
+        #: per assembly term coefficient (and, for a law with states or inputs, its parameters
+        #: and the operating coefficient): ``(lo, hi)`` over the snapshot sets, the sets full
+        #: solves were made at; beyond them the reduced eigenvalues are extrapolated
+        self.trained = self._trained_box(basis.points)
+        #: False: :meth:`all_eigenvalues` does not warn (the study reports extrapolation itself)
+        self.warn = True
+        #: per set of the last call of :meth:`all_eigenvalues`: why it lies outside the
+        #: snapshots' range ("" inside)
+        self.extrapolated: list[str] = []
 
     def __repr__(self):
         return f"<modelgen evaluator {self.model.name!r} backend='reduced' d={self.d}>"
+
+    def _trained_values(self, P: np.ndarray) -> tuple[np.ndarray, list[str]]:
+        """``(values (k, N), labels)``: what a set's reduced eigenvalues depend on -- the assembly
+        terms' coefficients and, for a coupled law, its parameters and the operating coefficient."""
+        op = self.system.operating_point(P)
+        c = self.system.coefficients(P, op)
+        labels = [f"the coefficient of {matrix!r} in {where}" for where, matrix in self.system.term_names]
+        rows = [c]
+        if self.system.coupled:
+            names = [self.system.parameter_names[i] for i in self.system.law_rows]
+            rows += [P[self.system.law_rows], op.mu[None, :]]
+            labels += [f"law parameter {name!r}" for name in names] + ["the operating coefficient of friction"]
+        values = np.concatenate(rows).astype(float)
+        values[:, ~np.asarray(op.valid, dtype=bool)] = np.nan
+        return values, labels
+
+    def _trained_box(self, points) -> np.ndarray:
+        """``(k, 2)`` lo/hi of :meth:`_trained_values` over the snapshot ``points``."""
+        names = self.parameter_names
+        P = self.parameter_array({name: [float(point[name]) for point in points] for name in names}) \
+            if points else np.empty((len(names), 0))
+        values = self._trained_values(P)[0]
+        if not values.size or not np.isfinite(values).any():
+            return np.empty((values.shape[0], 2)) * np.nan
+        return np.stack([np.nanmin(values, axis=1), np.nanmax(values, axis=1)], axis=1)
+
+    def outside(self, params) -> list[str]:
+        """Per parameter set: "" when it lies within the range of the snapshot sets (every
+        assembly coefficient, and for a coupled law its parameters and operating coefficient,
+        between its smallest and largest snapshot value), else which value lies outside and by
+        how much: there the reduced eigenvalues are extrapolated, not checked by a full solve."""
+        return self._outside(self.parameter_array(params))
+
+    def _outside(self, P: np.ndarray) -> list[str]:
+        values, labels = self._trained_values(P)
+        lo, hi = self.trained[:, 0:1], self.trained[:, 1:2]
+        slack = TRAINED_SLACK * np.maximum(np.maximum(np.abs(lo), np.abs(hi)), hi - lo)
+        with np.errstate(invalid="ignore"):
+            beyond = (values < lo - slack) | (values > hi + slack)
+        out = []
+        for j in range(values.shape[1]):
+            rows = np.flatnonzero(beyond[:, j])
+            if not rows.size:
+                out.append("")
+                continue
+            i = int(rows[0])
+            out.append(f"{labels[i]} is {values[i, j]:.6g}, outside {lo[i, 0]:.6g} .. {hi[i, 0]:.6g} of the "
+                       "snapshots")
+        return out
+
+    def _warn_outside(self, P: np.ndarray) -> None:
+        self.extrapolated = self._outside(P)
+        beyond = [why for why in self.extrapolated if why]
+        if beyond and self.warn:
+            warnings.warn(f"modelgen: reduced model of {self.model.name!r}: {len(beyond)} of {P.shape[1]} parameter "
+                          f"sets lie outside the range of its snapshots (first: {beyond[0]}): its eigenvalues "
+                          "there are extrapolated; check them with a full solve (modelgen.fe.reduce.compare) or "
+                          "add snapshots there", ExtrapolationWarning, stacklevel=3)
 
     def with_dimension(self, dimension: int) -> ReducedEvaluator:
         """The evaluator of the same snapshots truncated to ``dimension``."""
@@ -492,6 +566,7 @@ class ReducedEvaluator(MatrixEvaluator):
         returned; others may be left out): :attr:`continuation` applies."""
         P = self.parameter_array(params)
         n = P.shape[1]
+        self._warn_outside(P)
         size = min(CHUNK, max(1, -(-n // max(self.threads, 1))))
         sequence = self._neighbours(P) if region is not None and self.tracks() else np.arange(n)
         blocks = [P[:, sequence[start:start + size]] for start in range(0, n, size)]
@@ -645,13 +720,14 @@ def compare(reduced: ReducedEvaluator, full, params, region=None) -> list[dict]:
     to the nearest reduced eigenvalue, relative to the largest modulus among them;
     ``missing`` full eigenvalues without a reduced one within 1e-3 relative; ``extra``
     reduced eigenvalues in the region without a full one; ``stable_full``,
-    ``stable_reduced`` (max Re < 0) and ``max_real_full/reduced``.
+    ``stable_reduced`` (max Re < 0) and ``max_real_full/reduced``; ``outside``: why the set lies
+    beyond the snapshots' range ("" within it, :meth:`ReducedEvaluator.outside`).
     """
     region = resolve_region(region, reduced.region)
     exact = full.eigenvalues(params, region)
     approx = reduced.all_eigenvalues(params)
     out = []
-    for lam, mu in zip(exact, approx):
+    for lam, mu, why in zip(exact, approx, reduced.extrapolated):
         inside = mu[in_region(mu, open_right(region))]
         scale = float(np.abs(lam).max()) if lam.size else 1.0
         if lam.size and mu.size:
@@ -664,7 +740,7 @@ def compare(reduced: ReducedEvaluator, full, params, region=None) -> list[dict]:
         out.append({"error": float(gaps.max()) if gaps.size else 0.0, "missing": int((gaps > 1e-3).sum()),
                     "extra": int((back > 1e-3).sum()), "max_real_full": re_full, "max_real_reduced": re_reduced,
                     "stable_full": bool(re_full < 0), "stable_reduced": bool(re_reduced < 0),
-                    "n_full": int(lam.size)})
+                    "n_full": int(lam.size), "outside": why})
     return out
 
 

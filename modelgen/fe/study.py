@@ -320,6 +320,7 @@ class FEStability:
         seconds = time.perf_counter() - at
         self.report["reduced"]["seconds"]["sets"] = seconds
         self.report["reduced"]["seconds_per_set"] = seconds / n
+        self.report["reduced"]["extrapolated"] = sum(1 for why in self.reduced.extrapolated if why)
         self.report["reduced"]["continuation"] = {
             **self.reduced.tracked,
             "method": "the band's eigenvalues from a neighbouring set's eigenbasis, certified per set by Gershgorin "
@@ -401,6 +402,7 @@ class FEStability:
             self.log(f"{self.model.name}: compressing the reduced model (d = {self.reduced.d}) over "
                      f"{count(len(points), 'set')}")
             self.reduced = self.reduced.compressed(points, self.options.tol)
+        self.reduced.warn = False  # the study counts its sets beyond the snapshots ("extrapolated")
         basis = self.reduced.basis
         shown = set(self.model.law.parameter_names) | set(self.ranges)
         self.report["reduced"] = {
@@ -556,13 +558,15 @@ class FEStability:
                 params[name] = np.full(rows.size, value)
                 lam = self._evaluate(params)
                 top = max_real_of(lam)
+                beyond = sum(1 for why in self.reduced.extrapolated if why) if self.options.solver == "reduced" \
+                    else 0
                 if self.failed:
                     top[np.isin(self._applications[rows].astype(np.int64), list(self.failed))] = np.nan
                 ok = np.isfinite(top)
                 record = {"parameter": name, "value": value, "study": False,
                           "p_stable": float(np.mean(top[ok] < 0)) if ok.any() else float("nan"),
                           "applications": int(ok.sum()), "unstable": int(np.sum(top[ok] > 0)),
-                          "invalid": int(np.sum(~ok))}
+                          "invalid": int(np.sum(~ok)), "extrapolated": beyond}
                 if self.options.solver == "reduced" and ok.any() and self.options.checks:
                     checks.append((record, params, top, ok))
                 out.append(record)
