@@ -93,6 +93,11 @@ ETA_FLOOR = 1e-15
 NUDGE = 1e-12
 #: condition numbers are computed where |Re λ| <= CANDIDATE * eta * |λ|
 CANDIDATE = 1e8
+#: an eigenvalue within this much of |λ| (or within its accuracy τ, up to EDGE_CAP |λ|) of a
+#: closed Im bound of the region lies on it (see :func:`edge_slack`)
+EDGE = 1e-12
+#: the largest slack (relative) an eigenvalue's accuracy gives at a bound
+EDGE_CAP = 1e-8
 #: a shift on the centre line of a tall band aims at a trusted disc of this many half-widths
 BAND_RADIUS = 1.5
 #: eigenvalues requested beyond the density estimate (the density varies along the band)
@@ -191,11 +196,32 @@ def upper_cover(region) -> tuple[float, float, float, float]:
     return re_lo, re_hi, 0.0, max(im_hi, -im_lo)
 
 
-def in_region(lam: np.ndarray, region) -> np.ndarray:
-    """``re_lo < Re λ < re_hi`` and ``im_lo <= Im λ <= im_hi`` (bool mask): the Im bounds are
-    closed, so a region from ``Im = 0`` holds the real eigenvalues (0 Hz: static divergence)."""
+def in_region(lam: np.ndarray, region, slack=0.0) -> np.ndarray:
+    """``re_lo < Re λ < re_hi`` and ``im_lo - slack <= Im λ <= im_hi + slack`` (bool mask): the Im
+    bounds are closed, so a region from ``Im = 0`` holds the real eigenvalues (0 Hz: static
+    divergence); ``slack`` (absolute, per eigenvalue) widens them (:func:`edge_slack`), never
+    across the real axis (a bound at Im = 0 takes neither conjugate of a pair near the axis)."""
     re_lo, re_hi, im_lo, im_hi = region
-    return (lam.real > re_lo) & (lam.real < re_hi) & (lam.imag >= im_lo) & (lam.imag <= im_hi)
+    lo, hi = im_lo - slack, im_hi + slack
+    if im_lo >= 0:
+        lo = np.maximum(lo, 0.0)
+    if im_hi <= 0:
+        hi = np.minimum(hi, 0.0)
+    return (lam.real > re_lo) & (lam.real < re_hi) & (lam.imag >= lo) & (lam.imag <= hi)
+
+
+def edge_slack(lam: np.ndarray, tolerances=None) -> np.ndarray:
+    """How far beyond a closed Im bound an eigenvalue still lies on it: :data:`EDGE` |λ| (the
+    rounding of the solve and of the scaling λ = γμ) or its accuracy τ, at most :data:`EDGE_CAP`
+    |λ|. A band edge placed exactly at an eigenvalue (its Im as printed) held it or not by the
+    last bit of a re-solve: M0's fastest-growing mode (119.18 1/s at 4179 Hz) was left out of
+    the band ending at its own Im, found but 1 ulp above it."""
+    size = np.abs(lam)
+    slack = EDGE * size
+    if tolerances is not None:
+        tau = np.nan_to_num(np.asarray(tolerances, dtype=float), nan=0.0, posinf=0.0)
+        slack = np.maximum(slack, np.minimum(tau, EDGE_CAP * size))
+    return slack
 
 
 def open_right(region) -> tuple[float, float, float, float]:
@@ -383,7 +409,8 @@ def _solve_scaled(M, D, K, region, options, vectors, executor, accuracy, s, gamm
     result.eigenvalues = gamma * lam
     result.shifts = gamma * result.shifts
     result.radii = gamma * result.radii
-    keep = in_region(result.eigenvalues, open_right(region))   # the scaling's rounding at the edges
+    # the scaling's rounding at the edges; an eigenvalue within its accuracy of a closed Im bound is on it
+    keep = in_region(result.eigenvalues, open_right(region), edge_slack(result.eigenvalues, result.tolerances))
     if result.method == "dense":   # every eigenvalue is known: a growing one is reported wherever its Im lies
         keep |= _growing(result.eigenvalues) & ~(result.eigenvalues.real <= result.tolerances)
     if not keep.all():
@@ -926,7 +953,8 @@ def _mirror(lam, X, eta, region):
     all_lam = np.concatenate([lam, np.conj(lam[mirrored])])
     all_X = np.concatenate([X, np.conj(X[:, mirrored])], axis=1)
     all_eta = np.concatenate([eta, eta[mirrored]])
-    inside = in_region(all_lam, region)
+    slack = EDGE_CAP * np.abs(all_lam)   # the final cut (edge_slack) is made with the accuracies
+    inside = in_region(all_lam, region, slack)
     # a growing mode the band does not hold is reported once, with Im >= 0 (dense path)
-    inside |= _growing(all_lam) & (all_lam.imag >= 0) & ~in_region(np.conj(all_lam), region)
+    inside |= _growing(all_lam) & (all_lam.imag >= 0) & ~in_region(np.conj(all_lam), region, slack)
     return all_lam[inside], all_X[:, inside], all_eta[inside]
