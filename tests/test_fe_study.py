@@ -162,3 +162,35 @@ def test_the_console_p_stable_line_says_when_the_reduced_models_error_is_not_mea
     measured = bool(summary["reduced"]["check"]["points"])
     assert measured == bool(checks)
     assert ("error is not measured (--fe-checks 0" in line) == (not measured), line
+
+
+@pytest.mark.slow
+def test_a_study_with_a_sensitivity_table_writes_its_report(procedure, tmp_path):
+    """The report's sensitivity table: the study's own row has no check (only the other values
+    do); the template's strict undefined ended every such run (M0's files declare
+    `sensitivity = { mu_ref = [0.3, 0.5] }`) in a traceback after all its work."""
+    import shutil
+    from pathlib import Path
+
+    folder = tmp_path / "model"
+    shutil.copytree(Path(__file__).parent / "data" / "fe_hoffmann", folder)
+    mechanics = folder / "hoffmann_matrices.toml"
+    text = mechanics.read_text()
+    mechanics.write_text(text.replace("[analysis]\n", "[analysis]\nsensitivity = { k2 = [16.0, 20.0] }\n", 1))
+    composed = folder / "hoffmann_matrix_coulomb.toml"
+    composed.write_text(composed.read_text().replace("../../../modelgen/models/coulomb.toml", "coulomb.toml"))
+    out = tmp_path / "out"
+    code = main(["run", "--data", str(procedure), "--models", str(folder / "hoffmann_matrix_coulomb.toml"),
+                 "--fe-checks", "1", "--fe-map", "0", "--bootstrap", "50", "--no-sweeps", "--identification-draws", "0",
+                 "--no-extremes-check", "--out", str(out), "-q"])
+    assert code == 0
+    fe = json.loads((out / "summary.json").read_text())["results"]["hoffmann_matrix_coulomb"]["fe"]
+    rows = fe["sensitivity"]
+    assert [(r["parameter"], r["value"], r["study"]) for r in rows] == [("k2", 18.0, True), ("k2", 16.0, False),
+                                                                        ("k2", 20.0, False)]
+    assert "check" not in rows[0] and all("check" in r for r in rows[1:])
+    assert all(r["extrapolated"] == r["applications"] + r["invalid"] for r in rows[1:])  # another k2: beyond
+    html = (out / "report.html").read_text()
+    assert "Sensitivity to assumed parameters" in html
+    for r in rows[1:]:
+        assert f"{r['check']['max_real_full']:.5g}" in html
