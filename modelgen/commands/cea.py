@@ -101,6 +101,7 @@ def command(model, assignments, region, per_shift, max_shifts, fmt, workers, sch
     else:
         _table(loaded.name, result, used, rows, counts,
                overall)
+    _decoupled_note(loaded.system, evaluator, params)
     if result.complete and result.eigenvalues.size == 0:
         click.echo("the region holds no eigenvalue, which says nothing of the model's stability: widen the region "
                    "(a band without modes, or matrices in other units than the region's 1/s and rad/s)", err=True)
@@ -109,6 +110,27 @@ def command(model, assignments, region, per_shift, max_shifts, fmt, workers, sch
         click.echo(f"the region is not covered ({100 * result.coverage:.1f} %): eigenvalues may be missing; raise "
                    f"--per-shift (now {per_shift}) or --max-shifts (now {max_shifts}), or narrow the region", err=True)
         raise click.exceptions.Exit(1)
+
+
+def _decoupled_note(system, evaluator, params) -> None:
+    """A note on stderr (the verdict stands) when DOFs with mass are decoupled from the rest
+    (:func:`modelgen.fe.system.decoupled_dofs`), with the first one's own eigenvalues."""
+    import numpy as np
+
+    dofs = system.decoupled
+    if not len(dofs):
+        return
+    i = int(dofs[0])
+    m, d, k = (float(X[0][i, i]) for X in evaluator.matrices(params))
+    lam = np.roots([m, d, k])
+    lam = lam[np.argmax(lam.imag)]
+    sign, hz = "+-"[int(lam.imag < 0)], abs(lam.imag) / (2 * math.pi)
+    click.echo(f"note: {count(len(dofs), 'DOF')} with mass (first: DOF {i + 1}, 1-based) "
+               f"{'is' if len(dofs) == 1 else 'are'} decoupled (row and column hold only the diagonal in every "
+               f"matrix of M, D and K): each adds an oscillator's eigenvalues of its own (DOF {i + 1}: λ = "
+               f"{lam.real + 0.0:.6g} {sign} {abs(lam.imag):.6g}i, {hz:.6g} Hz); "
+               "constraint rows left in with a unit diagonal? remove those DOFs (a DOF without mass adds no "
+               "eigenvalue)", err=True)
 
 
 def _overall(result, region) -> str:

@@ -138,6 +138,10 @@ class MatrixSystem:
         self._coefficients = self.scalars.compile(trees) if trees else None
         self._terms = _TermChecks(self, trees)
         self._terms.check_connected()
+        #: DOFs (0-based) whose row and column hold only the diagonal in every matrix of M, D and K
+        #: and that have mass: each is an oscillator of its own (:func:`decoupled_dofs`)
+        self.decoupled = decoupled_dofs([self.matrices[m] for key in ("M", "D", "K") for m in mech.assembly[key].terms],
+                                        [self.matrices[m] for m in mech.assembly["M"].terms], self.n)
         self.n_states = self.law.n_states
         self.size = self.n + (self.n_states + 1 if self.coupled else 0)
 
@@ -510,6 +514,25 @@ def _read_all(mech) -> dict[str, sp.csr_matrix]:
                                      f"/max|A| = {defect:.3g} > tolerance {mech.symmetry_tolerance:g}",
                                      source=str(mech.path))
     return out
+
+
+def decoupled_dofs(matrices: list, masses: list, n: int) -> np.ndarray:
+    """DOFs (0-based) whose row and column hold no off-diagonal entry in any of ``matrices`` and
+    a diagonal entry in one of ``masses``: each adds the eigenvalues of its own oscillator
+    ``m λ² + d λ + k = 0``. A constraint row left in the matrices with a unit diagonal in M and K
+    (a Dirichlet condition applied as an identity row) is one: M0 with 12 such rows gave 12
+    undamped eigenvalues at λ = i (0.159 Hz), a 'marginal' verdict for a stable brake, and a
+    solve 14x slower (a 12-fold eigenvalue)."""
+    coupled = np.zeros(n, dtype=bool)
+    for A in matrices:
+        coo = sp.coo_matrix(A)
+        off = (coo.row != coo.col) & (coo.data != 0)
+        coupled[coo.row[off]] = True
+        coupled[coo.col[off]] = True
+    massive = np.zeros(n, dtype=bool)
+    for A in masses:
+        massive |= np.asarray(A.diagonal()) != 0
+    return np.flatnonzero(massive & ~coupled)
 
 
 def one_triangle(A: sp.csr_matrix) -> str | None:
