@@ -237,7 +237,11 @@ def test_reduced_model_reports_the_root_right_of_the_region(tmp_path):
     mus = np.array([0.2, 0.26, 0.3, 0.45, 0.6])
     exact = np.array([max(flutter_root(m).real, -C / 2) for m in mus])
     assert exact[-1] > 30
-    np.testing.assert_allclose(red.max_real({"mu": mus}), exact, rtol=1e-8, atol=1e-8)
+    from modelgen.fe.reduce import ExtrapolationWarning
+
+    with pytest.warns(ExtrapolationWarning, match="2 of 5 parameter sets"):  # mu = 0.2 and 0.26: below 0.3
+        values = red.max_real({"mu": mus})
+    np.testing.assert_allclose(values, exact, rtol=1e-8, atol=1e-8)
 
 
 @pytest.mark.parametrize("arrays, message", [
