@@ -111,30 +111,7 @@ class MatrixSystem:
         self.law = LinearisedLaw(spec.law, positive, {name: p.default for name, p in spec.parameters.items()})
         self.input_rows = np.array([list(mech.contact).index(q) for q in spec.law.inputs], dtype=int)
 
-        trees, self.blocks = [], {}
-        #: per affine term (in coefficient order): (where, matrix name), for the messages
-        self.term_names: list[tuple[str, str]] = []
-        for key in ("M", "D", "K"):
-            terms = mech.assembly[key].terms
-            self.blocks[key] = (AffineSum([self.matrices[m] for m in terms], (self.n, self.n)),
-                                slice(len(trees), len(trees) + len(terms)))
-            trees += list(terms.values())
-            self.term_names += [(f"assembly.{key}", m) for m in terms]
-        self.vectors = {}
-        if self.coupled:
-            for q in spec.law.inputs:
-                for part in ("displacement", "velocity"):
-                    expression = getattr(mech.contact[q], part)
-                    terms = expression.terms if expression else {}
-                    self.vectors[(q, part)] = (_vectors(mech, terms, self.matrices, self.n, f"contact.{q}.{part}"),
-                                               slice(len(trees), len(trees) + len(terms)))
-                    trees += list(terms.values())
-                    self.term_names += [(f"contact.{q}.{part}", m) for m in terms]
-            terms = mech.force.terms
-            self.vectors["force"] = (_vectors(mech, terms, self.matrices, self.n, "friction.force"),
-                                     slice(len(trees), len(trees) + len(terms)))
-            trees += list(terms.values())
-            self.term_names += [("friction.force", m) for m in terms]
+        trees = self._affine_terms(mech, spec)
         self._coefficients = self.scalars.compile(trees) if trees else None
         self._terms = _TermChecks(self, trees)
         self._terms.check_connected()
@@ -144,6 +121,33 @@ class MatrixSystem:
                                         [self.matrices[m] for m in mech.assembly["M"].terms], self.n)
         self.n_states = self.law.n_states
         self.size = self.n + (self.n_states + 1 if self.coupled else 0)
+
+    def _affine_terms(self, mech, spec) -> list:
+        """The coefficient trees of every affine term in coefficient order, with ``blocks``
+        (M, D, K: the affine sum and its slice of the coefficients), ``vectors`` (a coupled
+        law's contact displacement/velocity rows and friction force columns, likewise) and
+        ``term_names`` (per term: where it is written and its matrix name, for the messages)."""
+        trees, self.blocks = [], {}
+        self.term_names: list[tuple[str, str]] = []
+        for key in ("M", "D", "K"):
+            terms = mech.assembly[key].terms
+            self.blocks[key] = (AffineSum([self.matrices[m] for m in terms], (self.n, self.n)),
+                                slice(len(trees), len(trees) + len(terms)))
+            trees += list(terms.values())
+            self.term_names += [(f"assembly.{key}", m) for m in terms]
+        self.vectors = {}
+        if not self.coupled:
+            return trees
+        parts = [(f"contact.{q}.{part}", (q, part), getattr(mech.contact[q], part))
+                 for q in spec.law.inputs for part in ("displacement", "velocity")]
+        parts.append(("friction.force", "force", mech.force))
+        for where, key, expression in parts:
+            terms = expression.terms if expression else {}
+            self.vectors[key] = (_vectors(mech, terms, self.matrices, self.n, where),
+                                 slice(len(trees), len(trees) + len(terms)))
+            trees += list(terms.values())
+            self.term_names += [(where, m) for m in terms]
+        return trees
 
     # ------------------------------------------------------------------ operating point
 
