@@ -71,10 +71,11 @@ def to_casadi(expr, symbols: dict):
         return _fold(args, lambda a, b: a * b)
     if expr.is_Pow:
         return _power(expr, *args)
-    if expr.func in _UNARY:
-        return _UNARY[expr.func](args[0])
-    if expr.func in (sp.Max, sp.Min):
-        return _fold(args, ca.fmax if expr.func is sp.Max else ca.fmin)
+    unary = next((_UNARY[kind] for kind in type(expr).__mro__ if kind in _UNARY), None)
+    if unary is not None:   # by class or base class: a model file's sign() subclasses sympy's
+        return unary(args[0])
+    if isinstance(expr, (sp.Max, sp.Min)):
+        return _fold(args, ca.fmax if isinstance(expr, sp.Max) else ca.fmin)
     raise NotImplementedError(f"no casadi counterpart for {expr.func.__name__} in {expr}")
 
 

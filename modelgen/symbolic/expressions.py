@@ -118,7 +118,11 @@ def _precheck(text: str, source: str, key: str) -> None:
     counts = _token_counts(text)
     if counts is None:
         return  # ast.parse gives the precise syntax error
-    operands, operators, deepest = counts
+    operands, operators, deepest, comment = counts
+    if comment is not None:
+        raise ModelFileError(f"key {key!r}: '#' inside an expression starts a comment, so "
+                             f"{_shorten(comment, 80)!r} would be ignored (a TOML comment goes after the "
+                             f"closing quote) (expression {_shorten(text)!r})", source=source)
     if operands > MAX_OPERANDS or operators > 2 * MAX_OPERANDS:
         raise ModelFileError(f"key {key!r}: expression has more than {MAX_OPERANDS} terms "
                              f"({operands} numbers and names) (expression {_shorten(text)!r})", source=source)
@@ -127,12 +131,16 @@ def _precheck(text: str, source: str, key: str) -> None:
                              f"(expression {_shorten(text)!r})", source=source)
 
 
-def _token_counts(text: str) -> tuple[int, int, int] | None:
-    """(operands, operators, deepest bracket nesting) of ``text``'s tokens; None if it does not tokenize."""
+def _token_counts(text: str) -> tuple[int, int, int, str | None] | None:
+    """(operands, operators, deepest bracket nesting, the first comment or None) of ``text``'s
+    tokens; None if it does not tokenize."""
     operands = operators = depth = deepest = 0
+    comment = None
     try:
         for token in tokenize.generate_tokens(io.StringIO(text).readline):
-            if token.type in (tokenize.NAME, tokenize.NUMBER):
+            if token.type == tokenize.COMMENT and comment is None:
+                comment = token.string
+            elif token.type in (tokenize.NAME, tokenize.NUMBER):
                 operands += 1
             elif token.type == tokenize.OP:
                 if token.string in "([{":
@@ -144,7 +152,7 @@ def _token_counts(text: str) -> tuple[int, int, int] | None:
                     operators += 1
     except (tokenize.TokenError, SyntaxError):
         return None
-    return operands, operators, deepest
+    return operands, operators, deepest, comment
 
 
 def _syntax(text, source: str, key: str) -> tuple[ast.AST, str]:
@@ -626,7 +634,10 @@ def _combine(node, args: list):
         return sp.Mul(*args)
     if kind == "pow":
         return args[0] ** args[1]
-    return getattr(sp, FUNCTIONS[node[1]][0])(*args)
+    from .functions import OVERRIDES
+
+    function = OVERRIDES.get(node[1]) or getattr(sp, FUNCTIONS[node[1]][0])
+    return function(*args)
 
 
 def to_sympy(tree, namespace: Mapping, velocities: Mapping | None = None):
