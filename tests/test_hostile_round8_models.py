@@ -76,6 +76,109 @@ def test_a_law_with_sign_of_a_quotient_linearises_like_the_same_law_written_with
         np.testing.assert_allclose(got, expected, rtol=1e-9, err_msg=backend)
 
 
+# a first-order lag towards a falling level; no [similarity]: studied at --operating-point model
+LAG_LAW = """
+[law]
+name = "lag"
+inputs = ["v_r"]
+coefficient = "z"
+
+[parameters]
+mu0 = { default = 0.5, unit = "-", description = "friction at rest", sign = "positive" }
+a = { default = 0.02, unit = "s/m", description = "speed weakening" }
+tau = { default = 0.2, unit = "s", description = "lag", sign = "positive" }
+
+[states.z]
+rate = "(mu0 - a*v_r - z)/tau"
+
+[measured]
+v_r = "velocity"
+z = "mu"
+"""
+
+
+def _lag_max_real(mu0, a, tau, m=1.0, k1=17.5, k2=18.0, k=10.0, c1=0.7471, c2=0.5985, v=1.0, g=9.81):
+    """max Re of the Hoffmann brake with the lag law, from the Jacobian of its first-order
+    system (x1, x2, x1', x2', z) built by hand at the steady state z0 = mu0 - a v."""
+    z0 = mu0 - a * v
+    K = np.array([[k1 + k / 2, -k / 2 + z0 * k2], [-k / 2, k2 + k / 2]])
+    x2 = np.linalg.solve(K, [0.0, -m * g])[1]
+    J = np.zeros((5, 5))
+    J[0, 2] = J[1, 3] = 1.0
+    J[2, :2], J[2, 2], J[2, 4] = -K[0] / m, -c1 / m, -k2 * x2 / m     # the friction force z F_n
+    J[3, :2], J[3, 3] = -K[1] / m, -c2 / m
+    J[4, 2], J[4, 4] = a / tau, -1.0 / tau                              # v_r = v - x1'
+    return float(sl.eigvals(J).real.max()), z0
+
+
+@pytest.mark.slow
+def test_a_law_without_similarity_whose_parameter_is_named_mu0_at_the_model_operating_point(tmp_path):
+    """Three defects met by one law a user writes (the docs' own spring-slider example names
+    a parameter ``mu0``):
+
+    * ``--operating-point model`` ("needs no [similarity]") was refused after the whole
+      identification: the map to model units at s = 1 still asked for the declaration;
+    * applications.csv wrote the fitted ``mu0`` and the study's column ``mu0`` (the law's
+      steady coefficient) into one key of the row: both columns held the steady coefficient,
+      the estimate was lost; the parameter is now ``parameter_mu0``;
+    * the report's "mean width of the COF band" read the band ``mu``, which a law whose
+      coefficient is the state ``z`` does not have: a traceback after every result was computed.
+    """
+    import csv
+    import re
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from lawdata import law_procedure, write_procedure
+
+    from modelgen.cli import main
+
+    (tmp_path / "lag.toml").write_text(LAG_LAW)
+    model = tmp_path / "model.toml"
+    model.write_text('[model]\nname = "hoffmann_lag"\nmechanics = "hoffmann.toml"\nfriction = "lag.toml"\n')
+    apps, truth = law_procedure(str(model), "steps", n_apps=6, seed=1, duration=10.0)
+    write_procedure(apps, tmp_path / "rig.csv")
+    out = tmp_path / "out"
+    status = main(["-q", "run", "--data", str(tmp_path / "rig.csv"), "--models", f"{model},hoffmann_coulomb",
+                   "--operating-point", "model", "--bootstrap", "50", "--no-sweeps", "--identification-draws", "0",
+                   "--no-extremes-check", "--out", str(out)])
+    assert status == 0
+    with open(out / "applications.csv") as f:
+        header = next(csv.reader(f))
+        f.seek(0)
+        rows = [r for r in csv.DictReader(f) if r["model"] == "hoffmann_lag"]
+    assert len(header) == len(set(header)), "a column twice"
+    assert len(rows) == 6 and all(r["status"] == "ok" for r in rows)
+    widths = []
+    for i, r in enumerate(rows):
+        mu0, a, tau = float(r["parameter_mu0"]), float(r["a"]), float(r["tau"])
+        assert mu0 == pytest.approx(truth["mu0"][i], rel=0.01)       # the estimate, not the steady coefficient
+        max_re, z0 = _lag_max_real(mu0, a, tau)
+        assert float(r["mu0"]) == pytest.approx(z0, rel=1e-12)      # the study's steady coefficient
+        assert float(r["max_re_nominal"]) == pytest.approx(max_re, rel=1e-9, abs=1e-12)
+        widths.append(float(r["band_z_hi"]) - float(r["band_z_lo"]))
+    html = (out / "report.html").read_text()
+    cells = re.search(r"mean width of the COF band</td><td>([^<]*)</td><td>([^<]*)</td>", html)
+    assert cells and float(cells.group(1)) == pytest.approx(np.mean(widths), rel=1e-3)
+
+
+@pytest.mark.parametrize("name", ["status", "mu_mean", "law", "condition_number"])
+def test_a_law_parameter_named_like_a_column_of_parameters_csv_keeps_its_estimate(name):
+    """parameters.csv: a law parameter called ``status`` or ``mu_mean`` shared one key of the
+    row with the table's own column: the estimate was overwritten by the smoothed COF mean
+    (or replaced the status). It is written as ``parameter_<name>``, and the table's column
+    keeps its value."""
+    from modelgen.identify.base import ApplicationFit
+    from modelgen.identify.fit import parameter_rows
+
+    fit = ApplicationFit(application=3, law="user_law", status="ok", reason="", params={name: 0.123, "b": 2.0},
+                         coulomb={"mu_mean": 0.45, "mu_min": 0.4, "mu_max": 0.5},
+                         diagnostics={"condition_number": 17.0}, strategy="output-error")
+    row = parameter_rows([fit])[0]
+    assert row[f"parameter_{name}"] == 0.123 and row["b"] == 2.0
+    assert (row["status"], row["law"], row["mu_mean"], row["condition_number"]) == ("ok", "user_law", 0.45, 17.0)
+
+
 @pytest.mark.parametrize("text, ignored", [
     ("mu_k + (mu_s - mu_k)*exp(-v_r/v_s)  # falling", "# falling"),
     ("mu_k #+ (mu_s - mu_k)*exp(-v_r/v_s)", "#+ (mu_s - mu_k)*exp(-v_r/v_s)"),

@@ -63,9 +63,12 @@ def to_model_units(params: dict, s, law, time_factor=1.0) -> dict:
     ``params``: name -> float or array (other names pass unchanged); ``s``: the quantity
     scale factor (scalar, or an array broadcasting against the values, e.g. one per
     application); ``time_factor``: rates this many times faster (1: unchanged);
-    ``law``: a ``FrictionLaw``. A law without inputs is returned unchanged.
+    ``law``: a ``FrictionLaw``. A law without inputs is returned unchanged, and so is every
+    law without ``[similarity]`` at ``s = 1`` and ``time_factor = 1`` (the identity
+    whatever the exponents would be: the parameters used in model units as they are,
+    ``--operating-point model``, need no ``[similarity]``).
     """
-    if not needs_similarity(law):
+    if not needs_similarity(law) or (not _declares_similarity(law) and _identity(s, time_factor)):
         return dict(params)
     exps = require_similarity(law)["exponents"]
     out = {}
@@ -79,6 +82,17 @@ def to_model_units(params: dict, s, law, time_factor=1.0) -> dict:
             factor = factor * np.asarray(time_factor, dtype=np.float64) ** (-e["time"])
         out[name] = value * factor if np.ndim(factor) or np.ndim(value) else value * float(factor)
     return out
+
+
+def _declares_similarity(law) -> bool:
+    from ..lawsim.facts import LawFacts
+
+    return (law.similarity_exponents if isinstance(law, LawFacts) else law.similarity) is not None
+
+
+def _identity(s, time_factor) -> bool:
+    """True when the map with scale ``s`` and ``time_factor`` is the identity (both exactly 1)."""
+    return bool(np.all(np.asarray(s) == 1.0) and np.all(np.asarray(time_factor) == 1.0))
 
 
 def to_tribometer_units(params: dict, s, law, time_factor=1.0) -> dict:

@@ -578,6 +578,12 @@ SMOOTHING_COLUMNS = ("smoothing_residual_", "smoothing_contraction_")
 UNDEFINED_COLUMNS = ("n_undefined", "undefined_s", "undefined", "n_at_rest")
 
 
+_FLAG_COLUMNS = ("at_bound", "unbounded", "unbounded_reason")
+#: columns of ``parameters.csv`` that are not a parameter's (besides the diagnostics and the reader's)
+_FIXED_COLUMNS = ("mu_mean", "mu_min", "mu_max", *_FLAG_COLUMNS, "condition_number", "n_samples", "rate_hz",
+                  "n_missing")
+
+
 def parameter_rows(fits: list[ApplicationFit]) -> list[dict]:
     """Flat table rows (one per application) for ``parameters.csv``."""
     bands = list(dict.fromkeys(k for f in fits for k in f.bands))
@@ -597,7 +603,11 @@ def _parameter_row(f: ApplicationFit, bands: list[str], columns: list[str]) -> d
     the smoothed COF, the bands' bias, flags, ``columns`` of the diagnostics, the reader's."""
     row = {"application": f.application, "law": f.law, "status": f.status, "strategy": f.strategy,
            "reason": f.reason}
-    row.update(f.params)
+    taken = {*row, *_FIXED_COLUMNS, *columns, *READER_COLUMNS,
+             *(f"{b}_bias_{e}" for b in bands for e in ("min", "max"))}
+    # a parameter named like a column of the table (``status``, ``mu_mean``) is written as
+    # ``parameter_<name>``: one key of the row would otherwise hold both, the later one winning
+    row.update({(f"parameter_{k}" if k in taken else k): v for k, v in f.params.items()})
     if f.covariance is not None:
         for name, var in zip(f.params, np.diag(np.asarray(f.covariance))):
             row[f"se_{name}"] = float(np.sqrt(var)) if var >= 0 else float("nan")
@@ -607,7 +617,7 @@ def _parameter_row(f: ApplicationFit, bands: list[str], columns: list[str]) -> d
     for name in bands:
         lo, hi = f.bands.get(name, (np.nan, np.nan))
         row[f"{name}_bias_min"], row[f"{name}_bias_max"] = lo, hi
-    row.update({k: f.diagnostics.get(k, "") for k in ("at_bound", "unbounded", "unbounded_reason")})
+    row.update({k: f.diagnostics.get(k, "") for k in _FLAG_COLUMNS})
     for k in ("condition_number", *columns, "n_samples", "rate_hz", "n_missing"):
         row[k] = f.diagnostics.get(k, np.nan)
     row.update({k: f.diagnostics.get(k) for k in READER_COLUMNS})

@@ -73,16 +73,20 @@ def environment() -> jinja2.Environment:
 
 
 def render(summary: dict, figures: list[FigureItem], equations: dict[str, list[tuple[str, str]]],
-           labels: dict[str, str], failures: list[dict] | None = None) -> str:
+           labels: dict[str, str], failures: list[dict] | None = None,
+           coefficients: dict[str, str] | None = None) -> str:
     """The report as one HTML string.
 
     ``summary``: the summary.json dict; ``figures``: in display order; ``equations``:
     model name -> [(title, preformatted text)]; ``labels``: model name -> display label;
-    ``failures``: rows {"model", "application", "reason"} of excluded applications.
+    ``failures``: rows {"model", "application", "reason"} of excluded applications;
+    ``coefficients``: model name -> the name of its coefficient among the law's outputs
+    (default ``mu``: a law whose coefficient is a state ``z`` has the band ``z``).
     """
     template = environment().get_template("report.html.j2")
     return template.render(summary=summary, figures=figures, equations=equations,
-                           labels=labels, failures=failures or [], undetermined=undetermined(summary))
+                           labels=labels, failures=failures or [], undetermined=undetermined(summary),
+                           coefficients=coefficients or {})
 
 
 def undetermined(summary: dict) -> set[str]:

@@ -50,22 +50,30 @@ def _extra_columns(result) -> list[str]:
     return cols
 
 
-def _columns(result) -> tuple[list[str], list[str]]:
-    """Band columns and parameter columns (with ``<name>_model`` for rescaled laws)."""
+def _columns(result, taken: set[str]) -> tuple[list[str], list[str], dict[str, str]]:
+    """Band columns, parameter columns (with ``<name>_model`` for rescaled laws) and the
+    column of each law parameter: its name, or ``parameter_<name>`` when the name (or its
+    ``_model`` column) is one of the study's own columns ``taken`` or a band column (a law
+    parameter ``mu0`` beside the add-on column ``mu0``: both were one key of the row, and the
+    parameter's estimate was replaced by the steady coefficient)."""
     param_cols: list[str] = []
     band_cols: list[str] = []
     for ms in result.models.values():
-        rescaled = "similarity" in ms.summary
         for output in ms.summary.get("bands", []):
             band_cols += [c for c in (f"band_{output}_lo", f"band_{output}_hi") if c not in band_cols]
+    taken = taken | set(band_cols)
+    names: dict[str, str] = {}
+    for ms in result.models.values():
+        rescaled = "similarity" in ms.summary
         for k in ms.parameter_names:
-            param_cols += [c for c in (k, f"{k}_model" if rescaled else None) if c and c not in param_cols]
+            column = names.setdefault(k, f"parameter_{k}" if {k, f"{k}_model"} & taken else k)
+            param_cols += [c for c in (column, f"{column}_model" if rescaled else None) if c and c not in param_cols]
         if ms.fe is not None:
             param_cols += [c for c in ms.fe.columns() if c not in param_cols]
-    return band_cols, param_cols
+    return band_cols, param_cols, names
 
 
-def _row(ms, i: int, rec) -> dict:
+def _row(ms, i: int, rec, names: dict[str, str]) -> dict:
     row = {"model": ms.name, "application": rec.application, "status": rec.status,
            "strategy": rec.strategy, "reason": rec.reason}
     row.update({k: rec.coulomb.get(k) for k in ("mu_mean", "mu_min", "mu_max")})
@@ -73,9 +81,9 @@ def _row(ms, i: int, rec) -> dict:
         row[f"band_{output}_lo"], row[f"band_{output}_hi"] = lo, hi
     rescaled = "similarity" in ms.summary
     for k in ms.parameter_names:
-        row[k] = rec.params.get(k)
+        row[names[k]] = rec.params.get(k)
         if rescaled:
-            row[f"{k}_model"] = ms.params_model[k][i]
+            row[f"{names[k]}_model"] = ms.params_model[k][i]
     if ms.fe is not None:
         row.update(ms.fe.row(rec.application))
     nominal = ms.nominal[i]
@@ -107,12 +115,13 @@ def application_rows(result) -> tuple[list[str], list[dict]]:
     loaded phase, samples bridged, force offset estimated and subtracted, N). Matrix models
     with an aleatory operating range add its value per application (e.g. ``Omega``).
     """
-    band_cols, param_cols = _columns(result)
+    extra, adequacy = _extra_columns(result), _adequacy_columns(result)
+    band_cols, param_cols, names = _columns(result, {*_BASE_COLUMNS, *_TAIL_COLUMNS, *extra, *adequacy,
+                                                     *READER_COLUMNS})
     reader = getattr(result, "reader", {})
-    rows = [{**_row(ms, i, rec), **reader.get(rec.application, {})}
+    rows = [{**_row(ms, i, rec, names), **reader.get(rec.application, {})}
             for ms in result.models.values() for i, rec in enumerate(ms.records)]
-    return (_BASE_COLUMNS + band_cols + param_cols + _TAIL_COLUMNS + _extra_columns(result)
-            + _adequacy_columns(result) + list(READER_COLUMNS), rows)
+    return _BASE_COLUMNS + band_cols + param_cols + _TAIL_COLUMNS + extra + adequacy + list(READER_COLUMNS), rows
 
 
 def applications_csv(result) -> str:
@@ -353,6 +362,12 @@ def _units(ms) -> dict:
     return {k: u for k, u in ms.output_units.items() if u not in ("", "-")}
 
 
+def _coefficient_output(ms) -> str:
+    """The name of a model's coefficient among its law's outputs (``mu``, or a state ``z``)."""
+    law = getattr(getattr(ms.model, "spec", None), "law", None)
+    return law.coefficient_output if law is not None else "mu"
+
+
 def failures(result) -> list[dict]:
     """Excluded (model, application, reason) rows for the report."""
     return [{"model": ms.name, "application": r.application, "reason": r.reason}
@@ -378,7 +393,8 @@ def write_outputs(result, out_dir: str | Path, equations=None, pool: FigurePool 
     result.summary["outputs"] = ["summary.json", "applications.csv", "report.html"] + [f.name for f in figs]
     paths["applications.csv"] = write_text(out / "applications.csv", csv_text)
     labels = {n: ms.label for n, ms in result.models.items()}
-    html = render(json_safe(result.summary), figs, equations or {}, labels, failures(result))
+    html = render(json_safe(result.summary), figs, equations or {}, labels, failures(result),
+                  coefficients={n: _coefficient_output(ms) for n, ms in result.models.items()})
     paths["report.html"] = write_text(out / "report.html", html)
     paths["summary.json"] = write_text(out / "summary.json", summary_json(result.summary))
     return paths

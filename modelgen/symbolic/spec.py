@@ -272,6 +272,15 @@ class LawSpec:
         out = {(symbol or column): column, **out}
         return out
 
+    @property
+    def coefficient_output(self) -> str:
+        """The coefficient's name among :meth:`outputs`: its own when it is a state or a
+        parameter, else its column's (``[measured] coefficient``, by default ``mu``)."""
+        symbol = self.coefficient_symbol
+        if symbol:
+            return symbol
+        return self.measured.get(COEFFICIENT_KEY) or DEFAULT_COEFFICIENT_COLUMN
+
 
 @dataclass(frozen=True)
 class ModelSpec:
