@@ -199,3 +199,28 @@ def test_a_hash_inside_an_expression_is_refused_not_read_as_a_comment(tmp_path, 
     assert len(err) == 1 and "law.toml" in err[0] and "'law.coefficient'" in err[0], err
     assert f"{ignored!r} would be ignored" in err[0], err
     assert not (tmp_path / "gen").exists()
+
+
+def test_an_algebraic_trial_step_far_out_is_silent():
+    """A trial step of the algebraic least squares far out along a signed parameter (exp(θ)
+    overflows against a zero column of the Jacobian) printed numpy's "invalid value
+    encountered in multiply" on standard error in the middle of a study of a user's
+    Stribeck-type law; such a step is a rejected step like any other, silently (as output
+    error's already was)."""
+    import sys
+    import warnings
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from lawdata import law_procedure
+
+    from modelgen.identify.base import prepare
+    from modelgen.identify.least_squares import AlgebraicLeastSquares
+
+    apps, _ = law_procedure("hoffmann_stribeck", "stop", n_apps=1, seed=3, duration=5.0)
+    apps[0].mu[100:120] = np.nan       # samples without a measured coefficient: rows of zero weight
+    est = AlgebraicLeastSquares(prepare(modelgen.load_model("hoffmann_stribeck").law)).fit(apps[0])
+    theta = np.full(len(est.transform_.names), 800.0)      # exp(800) overflows
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r, J = est._residual(theta)
+    assert r.shape[0] == J.shape[0]

@@ -422,7 +422,8 @@ class AlgebraicLeastSquares(_LeastSquares):
         target = self.y_ if shift is None else self.y_ + shift[0]
         r, J = self._function(p, [], [], self.u_, target[None, :], self.W_, 0.0)
         r = np.asarray(r, dtype=np.float64).ravel()
-        J = np.asarray(J, dtype=np.float64)[:, self.transform_.index] * self.transform_.jacobian_factor(theta)
+        with np.errstate(invalid="ignore", over="ignore"):   # a step far out: a rejected step, silently
+            J = np.asarray(J, dtype=np.float64)[:, self.transform_.index] * self.transform_.jacobian_factor(theta)
         return r, J
 
     def _band(self, mu_s, fitted, output, signals):
