@@ -224,3 +224,30 @@ def test_an_algebraic_trial_step_far_out_is_silent():
         warnings.simplefilter("error")
         r, J = est._residual(theta)
     assert r.shape[0] == J.shape[0]
+
+
+@pytest.mark.parametrize("override, shown", [
+    ("v_s = 1000.0", "1000 lies outside [0.001, 100], the fit.bounds.v_s of 'v_s'"),
+    ("mu_k = 0.01", "0.01 lies outside [0.1, inf], the admissible.bounds.mu_k of 'mu_k'"),
+])
+def test_a_composed_default_outside_the_laws_bounds_is_refused_naming_it(tmp_path, capsys, override, shown):
+    """The law file's own default is held to its ``[fit] bounds`` and ``[admissible] bounds``;
+    a composed file's ``[defaults]`` override was not: the fits then started outside the
+    bounds (``v_s = 1000`` against [0.001, 100]) and the model's own default law was outside
+    the region it declares physical. Now one line naming the composed file and the key."""
+    from modelgen.cli import main
+
+    law = (Path(modelgen.__file__).parent / "models" / "stribeck.toml").read_text()
+    law = law.replace("mu_k = [0.0, inf]", "mu_k = [0.1, inf]")
+    (tmp_path / "law.toml").write_text(law)
+    model = tmp_path / "model.toml"
+    model.write_text(f'[model]\nname = "overridden"\nmechanics = "hoffmann.toml"\nfriction = "law.toml"\n\n'
+                     f'[defaults]\n{override}\n')
+    assert main(["generate", str(model), "--out", str(tmp_path / "gen")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    key = override.split(" ")[0]
+    assert len(err) == 1 and f"model.toml: key 'defaults.{key}'" in err[0] and shown in err[0], err
+    # inside both it loads
+    model.write_text('[model]\nname = "overridden"\nmechanics = "hoffmann.toml"\nfriction = "law.toml"\n\n'
+                     '[defaults]\nv_s = 50.0\nmu_k = 0.2\n')
+    assert modelgen.load_model(model).parameters["v_s"] == 50.0

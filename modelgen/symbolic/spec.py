@@ -915,12 +915,14 @@ def read_composed(path: Path) -> ComposedFile:
 
 
 def composed_parameters(composed: ComposedFile, mechanics: dict[str, Parameter],
-                        law: dict[str, Parameter]) -> tuple[dict[str, Parameter], dict[str, float]]:
+                        law: LawSpec) -> tuple[dict[str, Parameter], dict[str, float]]:
     """The composed model's parameters (mechanics first, then law) with its ``[defaults]``
-    applied, and those overrides (name -> value)."""
+    applied, and those overrides (name -> value). An override keeps the parameter's declared
+    sign and lies within the law file's ``[fit] bounds`` and ``[admissible] bounds`` of it
+    (the fits start there; the law file's own default is held to both)."""
     file = composed.file
     parameters = dict(mechanics)
-    parameters.update(law)
+    parameters.update(law.parameters)
     overrides = {}
     for pname, value, where in file.parameter_entries("defaults", parameters):
         overrides[pname] = file.parameter_value(value, where)
@@ -928,8 +930,18 @@ def composed_parameters(composed: ComposedFile, mechanics: dict[str, Parameter],
         if old.sign and not overrides[pname] * old.sign > 0:
             raise file.fail(where, f"{overrides[pname]:g} does not have the declared sign "
                                    f"({'positive' if old.sign > 0 else 'negative'}) of {pname!r} in {old.source}")
+        _within_law_bounds(file, where, pname, overrides[pname], law)
         parameters[pname] = Parameter(old.name, overrides[pname], old.unit, old.description, file.source, old.sign)
     return parameters, overrides
+
+
+def _within_law_bounds(file: ModelFile, where: str, pname: str, value: float, law: LawSpec) -> None:
+    """A ``[defaults]`` override of a law parameter outside the law's declared bounds is refused."""
+    for key, bounds in (("fit.bounds", law.fit.bounds), ("admissible.bounds", law.admissible.bounds)):
+        lo, hi = bounds.get(pname, (-math.inf, math.inf))
+        if not lo <= value <= hi:
+            raise file.fail(where, f"{value:g} lies outside [{lo:g}, {hi:g}], the {key}.{pname} of {pname!r} "
+                                   f"in {law.path}")
 
 
 def read_model(path: Path) -> ModelSpec:
@@ -946,7 +958,7 @@ def compose(path: Path, read_mechanics_file, check_composition) -> ModelSpec:
     law = read_law(composed.friction)
     check_composition(mechanics, law)
     check_similarity_complete(law)
-    parameters, overrides = composed_parameters(composed, mechanics.parameters, law.parameters)
+    parameters, overrides = composed_parameters(composed, mechanics.parameters, law)
     files = (composed.path, composed.mechanics, composed.friction)
     return ModelSpec(composed.name, composed.title, composed.path, files, spec_hash(files), mechanics, law,
                      parameters, overrides, composed.file.doc)
