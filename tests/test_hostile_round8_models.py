@@ -251,3 +251,33 @@ def test_a_composed_default_outside_the_laws_bounds_is_refused_naming_it(tmp_pat
     model.write_text('[model]\nname = "overridden"\nmechanics = "hoffmann.toml"\nfriction = "law.toml"\n\n'
                      '[defaults]\nv_s = 50.0\nmu_k = 0.2\n')
     assert modelgen.load_model(model).parameters["v_s"] == 50.0
+
+
+def test_a_steady_state_at_the_branch_point_of_a_square_root_says_so(tmp_path):
+    """``mu_k + 0.1*sqrt(v_r - v0)`` at ``v0 = v_belt``: the steady state is real (the square
+    root is 0) but its slope is infinite, so no linearisation exists and the set is invalid.
+    Its reason said "no real steady state (discriminant < 0)", which is false there."""
+    (tmp_path / "law.toml").write_text("""
+[law]
+name = "rootlaw"
+inputs = ["v_r"]
+coefficient = "mu_k + 0.1*sqrt(v_r - v0)"
+[parameters]
+mu_k = { default = 0.4, unit = "-", description = "kinetic", sign = "positive" }
+v0 = { default = 0.5, unit = "m/s", description = "onset", sign = "positive" }
+[measured]
+v_r = "velocity"
+coefficient = "mu"
+""")
+    (tmp_path / "model.toml").write_text('[model]\nname = "hoffmann_root"\nmechanics = "hoffmann.toml"\n'
+                                         'friction = "law.toml"\n')
+    model = modelgen.load_model(tmp_path / "model.toml")
+    params = {k: np.full(3, v) for k, v in model.parameters.items()} | {"v0": np.array([0.5, 1.0, 1.5])}
+    # v0 = 0.5: mu = 0.4 + 0.1 sqrt(0.5), rising with the slope 0.05/sqrt(0.5)
+    expected = _hoffmann_max_real(0.4 + 0.1 * np.sqrt(0.5), 0.05 / np.sqrt(0.5))
+    for backend in ("reference", "numpy"):
+        ev = model.evaluator(backend)
+        got = ev.max_real(params)
+        assert got[0] == pytest.approx(expected, rel=1e-9) and np.isnan(got[1:]).all()
+        reasons = ev.validity(params)[1]
+        assert "(= 0: a double root or a branch point)" in reasons[1], reasons

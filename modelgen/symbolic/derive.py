@@ -157,6 +157,8 @@ class SymbolicModel:
 #: expressions whose full expansion would have more terms than this are not expanded
 #: (cancel, expand): (x + y + z + ...)**n grows combinatorially and would stall the derivation
 MAX_EXPANSION = 400
+#: the reason of a set whose closed-form steady state has a square root of an argument <= 0
+DEGENERATE_ROOT = "no real steady state (discriminant < 0) or a degenerate one (= 0: a double root or a branch point)"
 
 
 def expansion_terms(expr, cap: int = 10**9) -> int:
@@ -820,7 +822,10 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
     if why:
         notes.append(why)
     chosen = solutions[index]
-    extra = [("no real steady state (discriminant < 0)", sp.factor(arg)) for arg in _sqrt_args(chosen)]
+    # a square root of the closed form must have a positive argument: below 0 the steady state
+    # is complex; at 0 it is a double root or a branch point (sqrt(v_r - v0) at v_r = v0, its
+    # slope infinite), where neither the steady state's Jacobian nor the linearisation exists
+    extra = [(DEGENERATE_ROOT, sp.factor(arg)) for arg in _sqrt_args(chosen)]
     polynomial = None
     if roots[index] is not None:
         u = roots[index][0]
