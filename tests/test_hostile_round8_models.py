@@ -281,3 +281,18 @@ coefficient = "mu"
         assert got[0] == pytest.approx(expected, rel=1e-9) and np.isnan(got[1:]).all()
         reasons = ev.validity(params)[1]
         assert "(= 0: a double root or a branch point)" in reasons[1], reasons
+
+
+def test_an_initial_state_setting_for_a_measured_state_is_refused_not_ignored(tmp_path, capsys):
+    """``[fit] initial_state = { mu = "steady" }`` on the Ostermeyer law, whose ``mu`` is the
+    measured COF column: the fits start a measured state at its measured value, so the
+    setting was silently ignored. Now one line naming the key."""
+    from modelgen.cli import main
+
+    law = (Path(modelgen.__file__).parent / "models" / "ostermeyer.toml").read_text()
+    (tmp_path / "law.toml").write_text(law + '\n[fit]\ninitial_state = { mu = "steady" }\n')
+    (tmp_path / "model.toml").write_text('[model]\nname = "steady_mu"\nmechanics = "hoffmann.toml"\n'
+                                         'friction = "law.toml"\n')
+    assert main(["generate", str(tmp_path / "model.toml"), "--out", str(tmp_path / "gen")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "law.toml: key 'fit.initial_state.mu': 'mu' is measured (column 'mu')" in err[0], err

@@ -807,6 +807,9 @@ def _initial_states(file: ModelFile, law: LawSpec) -> dict[str, str]:
             raise file.fail(where, f"unknown state {sname!r} (states: {', '.join(states) or 'none'})")
         if mode not in INITIAL_STATES:
             raise file.fail(where, f"expected one of {', '.join(INITIAL_STATES)}, got {mode!r}")
+        if sname in law.measured:   # the fits start a measured state at its measured value: the entry would be ignored
+            raise file.fail(where, f"{sname!r} is measured (column {law.measured[sname]!r}): a fit starts it at its "
+                                   "measured value; initial_state is for unmeasured states")
         initial[sname] = mode
     return initial
 
