@@ -76,6 +76,36 @@ def test_a_law_with_sign_of_a_quotient_linearises_like_the_same_law_written_with
         np.testing.assert_allclose(got, expected, rtol=1e-9, err_msg=backend)
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("coefficient", [
+    "mu_k + (mu_s - mu_k)*max(0, 1 - v_r/v_s)",
+    "mu_k + (mu_s - mu_k)*(1 - min(1, v_r/v_s))",
+    "mu_k + 0.5*(mu_s - mu_k)*(abs(1 - v_r/v_s) + (1 - v_r/v_s))",
+    "mu_k + 0.5*(mu_s - mu_k)*(1 - v_r/v_s)*(1 + sign(1 - v_r/v_s))",
+])
+def test_a_steady_state_on_a_kink_of_the_law_is_invalid_not_the_mean_of_both_sides(tmp_path, coefficient):
+    """The falling characteristic ends at v_s; with v_s = v_belt = 1 the brake slides exactly
+    on the kink. The one-sided linearisations give -0.186 (flat side, stable) and +1.931 1/s
+    (falling side); the evaluators took sympy's Heaviside(0) = 1/2, the mean slope, and said
+    +0.794 1/s, unstable, which is neither. Now that set is invalid with the reason, and a
+    set beside the kink keeps its side's value."""
+    law = SIGN_LAW.replace('coefficient = "mu_k + 0.5*(mu_s - mu_k)*(1 - v_r/v_s)*(1 + sign(1 - v_r/v_s))"',
+                           f'coefficient = "{coefficient}"')
+    (tmp_path / "law.toml").write_text(law)
+    (tmp_path / "model.toml").write_text('[model]\nname = "hoffmann_kink"\nmechanics = "hoffmann.toml"\n'
+                                         'friction = "law.toml"\n')
+    model = modelgen.load_model(tmp_path / "model.toml")
+    v_s = np.array([1.0 - 1e-9, 1.0, 1.0 + 1e-9])
+    params = {k: np.full(v_s.size, v) for k, v in model.parameters.items()} | {"v_s": v_s}
+    flat, falling = _hoffmann_max_real(0.3, 0.0), _hoffmann_max_real(0.3, -0.6)
+    for backend in BACKENDS:
+        ev = model.evaluator(backend)
+        got = ev.max_real(params)
+        assert got[0] == pytest.approx(flat, rel=1e-6) and got[2] == pytest.approx(falling, rel=1e-6), backend
+        assert np.isnan(got[1]), backend
+        assert "lies on a kink" in ev.validity(params)[1][1]
+
+
 # a first-order lag towards a falling level; no [similarity]: studied at --operating-point model
 LAG_LAW = """
 [law]

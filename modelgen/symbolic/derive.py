@@ -157,6 +157,9 @@ class SymbolicModel:
 #: expressions whose full expansion would have more terms than this are not expanded
 #: (cancel, expand): (x + y + z + ...)**n grows combinatorially and would stall the derivation
 MAX_EXPANSION = 400
+#: the reason of a set whose steady state lies on a kink (a max/min/abs/sign switching exactly there)
+KINK = ("the steady state lies on a kink of the model (a max, min, abs or sign switches exactly there): "
+        "its one-sided linearisations differ")
 #: the reason of a set whose closed-form steady state has a square root of an argument <= 0
 DEGENERATE_ROOT = "no real steady state (discriminant < 0) or a degenerate one (= 0: a double root or a branch point)"
 
@@ -568,6 +571,7 @@ class _Derivation:
         self.states = self.coords + self.velocities + self.fstates
         self.A = _tidy(self.rhs_a.jacobian(self.states).subs(self.sub_eq))
         self.coupling = self._coupling()
+        self.validity = self.validity + _kinks(self.A)
         _check_at_defaults(self.where, self.at_defaults, self.equilibrium, self.eq_syms, self.mad, self.validity,
                            (self.M, self.D, self.K), self.A, len(self.coords))
 
@@ -986,6 +990,21 @@ def _polynomial(expr, unknown):
     if not expr.is_polynomial(unknown):
         return None
     return poly
+
+
+def _kinks(A: sp.Matrix) -> list:
+    """Validity conditions ``|u| > 0`` for every switch ``u`` of the linearisation: the
+    argument of a ``Heaviside`` (the derivative of ``max``/``min``), ``sign`` (of ``abs``) or
+    ``DiracDelta`` (of ``sign``) in the state matrix. Where ``u = 0`` at the steady state it
+    lies on a kink of the model: the one-sided linearisations differ, and the derivative
+    sympy takes there (``Heaviside(0) = 1/2``, ``sign(0) = 0``) is the slope of neither side."""
+    args: list = []
+    for entry in A:
+        for atom in entry.atoms(sp.Heaviside, sp.sign, sp.DiracDelta):
+            u = atom.args[0]
+            if u.free_symbols and not any(_tidy(u - a) == 0 or _tidy(u + a) == 0 for a in args):
+                args.append(u)
+    return [(KINK, sp.Abs(u)) for u in args]
 
 
 def _sqrt_args(solution: dict) -> list:
