@@ -272,6 +272,15 @@ class LawSpec:
         out = {(symbol or column): column, **out}
         return out
 
+    @property
+    def coefficient_output(self) -> str:
+        """The coefficient's name among :meth:`outputs`: its own when it is a state or a
+        parameter, else its column's (``[measured] coefficient``, by default ``mu``)."""
+        symbol = self.coefficient_symbol
+        if symbol:
+            return symbol
+        return self.measured.get(COEFFICIENT_KEY) or DEFAULT_COEFFICIENT_COLUMN
+
 
 @dataclass(frozen=True)
 class ModelSpec:
@@ -798,6 +807,9 @@ def _initial_states(file: ModelFile, law: LawSpec) -> dict[str, str]:
             raise file.fail(where, f"unknown state {sname!r} (states: {', '.join(states) or 'none'})")
         if mode not in INITIAL_STATES:
             raise file.fail(where, f"expected one of {', '.join(INITIAL_STATES)}, got {mode!r}")
+        if sname in law.measured:   # the fits start a measured state at its measured value: the entry would be ignored
+            raise file.fail(where, f"{sname!r} is measured (column {law.measured[sname]!r}): a fit starts it at its "
+                                   "measured value; initial_state is for unmeasured states")
         initial[sname] = mode
     return initial
 
@@ -906,12 +918,14 @@ def read_composed(path: Path) -> ComposedFile:
 
 
 def composed_parameters(composed: ComposedFile, mechanics: dict[str, Parameter],
-                        law: dict[str, Parameter]) -> tuple[dict[str, Parameter], dict[str, float]]:
+                        law: LawSpec) -> tuple[dict[str, Parameter], dict[str, float]]:
     """The composed model's parameters (mechanics first, then law) with its ``[defaults]``
-    applied, and those overrides (name -> value)."""
+    applied, and those overrides (name -> value). An override keeps the parameter's declared
+    sign and lies within the law file's ``[fit] bounds`` and ``[admissible] bounds`` of it
+    (the fits start there; the law file's own default is held to both)."""
     file = composed.file
     parameters = dict(mechanics)
-    parameters.update(law)
+    parameters.update(law.parameters)
     overrides = {}
     for pname, value, where in file.parameter_entries("defaults", parameters):
         overrides[pname] = file.parameter_value(value, where)
@@ -919,8 +933,18 @@ def composed_parameters(composed: ComposedFile, mechanics: dict[str, Parameter],
         if old.sign and not overrides[pname] * old.sign > 0:
             raise file.fail(where, f"{overrides[pname]:g} does not have the declared sign "
                                    f"({'positive' if old.sign > 0 else 'negative'}) of {pname!r} in {old.source}")
+        _within_law_bounds(file, where, pname, overrides[pname], law)
         parameters[pname] = Parameter(old.name, overrides[pname], old.unit, old.description, file.source, old.sign)
     return parameters, overrides
+
+
+def _within_law_bounds(file: ModelFile, where: str, pname: str, value: float, law: LawSpec) -> None:
+    """A ``[defaults]`` override of a law parameter outside the law's declared bounds is refused."""
+    for key, bounds in (("fit.bounds", law.fit.bounds), ("admissible.bounds", law.admissible.bounds)):
+        lo, hi = bounds.get(pname, (-math.inf, math.inf))
+        if not lo <= value <= hi:
+            raise file.fail(where, f"{value:g} lies outside [{lo:g}, {hi:g}], the {key}.{pname} of {pname!r} "
+                                   f"in {law.path}")
 
 
 def read_model(path: Path) -> ModelSpec:
@@ -937,7 +961,7 @@ def compose(path: Path, read_mechanics_file, check_composition) -> ModelSpec:
     law = read_law(composed.friction)
     check_composition(mechanics, law)
     check_similarity_complete(law)
-    parameters, overrides = composed_parameters(composed, mechanics.parameters, law.parameters)
+    parameters, overrides = composed_parameters(composed, mechanics.parameters, law)
     files = (composed.path, composed.mechanics, composed.friction)
     return ModelSpec(composed.name, composed.title, composed.path, files, spec_hash(files), mechanics, law,
                      parameters, overrides, composed.file.doc)
