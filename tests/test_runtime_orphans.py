@@ -60,3 +60,36 @@ def test_idle_workers_end_when_their_parent_is_killed(setup, tmp_path):
     finally:
         if parent.poll() is None:
             parent.kill()
+
+
+INTERRUPTED = textwrap.dedent("""
+    import os, signal, sys, time
+    {setup}
+    for pid in pids:
+        os.kill(pid, signal.SIGINT)      # what a Ctrl-C at the terminal does to every process of the group
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        try:
+            if all(os.waitpid(pid, os.WNOHANG)[0] == 0 for pid in pids):
+                time.sleep(0.1)
+                continue
+        except ChildProcessError:
+            pass
+        break
+    time.sleep(0.5)
+    print("done", flush=True)
+    os._exit(0)
+""")
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGINT") or os.name == "nt", reason="POSIX signals")
+@pytest.mark.parametrize("setup", [EXECUTOR, FIGURES], ids=["executor", "figure-pool"])
+def test_an_interrupted_worker_ends_without_a_traceback(setup):
+    """Ctrl-C reaches the workers too: each printed the traceback of its KeyboardInterrupt
+    (``Process SpawnProcess-1: Traceback ... KeyboardInterrupt``) under the parent's one line.
+    Now a worker ends at once and prints nothing."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    run = subprocess.run([sys.executable, "-c", INTERRUPTED.format(setup=setup)], capture_output=True, text=True,
+                         cwd=root, env={**os.environ, "MPLBACKEND": "Agg", "PYTHONPATH": root}, timeout=120)
+    assert run.stdout.strip() == "done"
+    assert "Traceback" not in run.stderr and "KeyboardInterrupt" not in run.stderr, run.stderr
