@@ -115,6 +115,21 @@ def _sigterm_unwinds():
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line ``argv``; returns the exit status. A failure of the machine while
+    writing (a full disk, a file system that turned read-only) is one line and status 1."""
+    try:
+        return _dispatch(argv)
+    except OSError as exc:
+        from .runtime.atomic import environment_failure
+
+        line = environment_failure(exc)
+        if line is None:
+            raise
+        click.echo(f"modelgen: {line}", err=True)
+        return 1
+
+
+def _dispatch(argv: list[str] | None) -> int:
     try:
         with _sigterm_unwinds():
             status = cli.main(args=argv, prog_name="modelgen", standalone_mode=False)

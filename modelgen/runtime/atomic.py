@@ -125,7 +125,11 @@ class StagedFolder:
         text = self.text = os.fspath(target)
         if not text.strip():
             raise UserError(f"{option}: empty folder name")
-        self.target = Path(text).expanduser().resolve()
+        try:
+            self.target = Path(text).expanduser().resolve()
+        except (RuntimeError, OSError):   # RuntimeError up to Python 3.12, OSError (ELOOP) after
+            raise UserError(f"{option}: {text!r} cannot be an output folder: it is a loop of symbolic links "
+                            "(it names no folder)") from None
         if self.target.parent == self.target:
             raise UserError(f"{option}: {text!r} cannot be an output folder (it is the file system root)")
         self.parent = self.target.parent
@@ -279,6 +283,38 @@ def _replace_folder(staged: Path, target: Path) -> None:
     shutil.rmtree(aside, ignore_errors=True)
 
 
+# --------------------------------------------------------------------------- the environment fails
+
+#: errors of the machine, not of the input or of modelgen: a full disk or quota, a file too
+#: large, a file system that turned read-only, permissions changed while the command ran
+ENVIRONMENT_ERRNOS = frozenset(getattr(errno, name) for name in (
+    "ENOSPC", "EDQUOT", "EFBIG", "EROFS", "EACCES", "EPERM", "EIO", "EMFILE", "ENFILE") if hasattr(errno, name))
+
+_STAGED_PART = re.compile(r"^\.(?P<name>.+)\.(?:staging|old)-[A-Za-z0-9_]+-\d+-[^/]*$")
+_TEMP_PART = re.compile(r"^\.(?P<name>.+)\.(?:tmp-[A-Za-z0-9_]+-\d+-[0-9a-f]+|[A-Za-z0-9_]+\.tmp)$")
+
+
+def public_path(path: str | os.PathLike) -> str:
+    """``path`` as the user named it: a staging folder or temporary file of this module
+    (``.<name>.staging-...``, ``.<name>.tmp-...``) shown as the ``<name>`` it stands for."""
+    parts = []
+    for part in Path(path).parts:
+        match = _STAGED_PART.match(part) or _TEMP_PART.match(part)
+        parts.append(match["name"] if match else part)
+    return str(Path(*parts)) if parts else os.fspath(path)
+
+
+def environment_failure(exc: OSError) -> str | None:
+    """The one line for an :class:`OSError` of the machine (:data:`ENVIRONMENT_ERRNOS`), or
+    None for any other error. Every output goes through this module, so what was being
+    replaced is as it was."""
+    if exc.errno not in ENVIRONMENT_ERRNOS:
+        return None
+    where = f" {public_path(exc.filename)!r}" if exc.filename else ""
+    return (f"cannot write{where}: {exc.strerror or os.strerror(exc.errno)}; outputs are replaced only when "
+            "complete, so the earlier ones are as they were")
+
+
 # --------------------------------------------------------------------------- streamed files
 
 
@@ -400,11 +436,20 @@ class _Staged:
 def check_target(path: str | os.PathLike) -> None:
     """Refuse, before any work, a path that cannot become a regular file by :func:`replacing`.
 
-    Raises :class:`~modelgen.errors.UserError` naming the path: a directory, a device,
-    FIFO or socket (``/dev/null``), or a folder where no file can be created (read-only,
-    ``/proc``, no permission). Missing parent folders are created.
+    Raises :class:`~modelgen.errors.UserError` naming the path: a symbolic link (also one
+    that points nowhere: replacing it would delete the link, writing through it would change
+    the file it names), a directory, a device, FIFO or socket (``/dev/null``), or a folder
+    where no file can be created (read-only, ``/proc``, no permission). Missing parent
+    folders are created.
     """
     path = Path(path)
+    if path.is_symlink():
+        try:
+            pointed = f"to {os.readlink(path)!r}"
+        except OSError:
+            pointed = "unreadable"
+        raise UserError(f"is a symbolic link ({pointed}); modelgen neither writes through a link nor replaces it "
+                        "(it is yours): give the file's own path or a new file name", source=str(path))
     if path.is_dir():
         raise UserError("is a directory, not a file name", source=str(path))
     if path.exists() and not path.is_file():
