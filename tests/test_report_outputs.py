@@ -157,3 +157,56 @@ def test_report_gives_p_stable_given_data_where_it_was_computed(result, tmp_path
     html = render(summary, [], {}, {n: n for n in summary["results"]})
     row = html[html.index("P(stable | data): each"):]
     assert "0.326 (0.315 … 0.338); the fitted law leaves a misfit" in row[:row.index("</tr>")]
+
+
+def _text(html: str) -> str:
+    import html as htmllib
+
+    body = re.sub(r"<(script|style)[^>]*>.*?</\1>|<img[^>]*>", "", html, flags=re.S)
+    return htmllib.unescape(re.sub(r"\s+", " ", re.sub(r"<[^>]+>", " ", body)))
+
+
+def test_the_report_says_each_model_has_its_own_block_length(result):
+    """The report's note on the sampling interval said "the block length is the procedure's,
+    one for every model", beside a key-numbers table with 36 (Coulomb) and 35 (Ostermeyer) in
+    the default study: each model's length comes from its own series since the per-model rule."""
+    import copy
+
+    from modelgen.report.html import render
+
+    summary = copy.deepcopy(result.summary)
+    text = _text(render(summary, [], {}, {n: n for n in summary["results"]}))
+    assert "one for every model" not in text
+    assert "each model has its own block length" in text and "whichever other models run beside it" in text
+    for r in summary["results"].values():
+        r["bootstrap"]["block_length"], r["bootstrap"]["block_length_from"] = 12.0, "--block-length"
+    text = _text(render(summary, [], {}, {n: n for n in summary["results"]}))
+    assert "the block length is fixed by --block-length (12 applications)" in text
+    assert "each model has its own" not in text
+
+
+@pytest.mark.parametrize("wa, wb, words", [
+    (0.7549, 0.1041, "narrows the model-error interval of P(stable) from 75.5 to 10.4 percentage points "
+                     "(a factor 7.3)"),
+    (0.1041, 0.7549, "widens the model-error interval of P(stable) from 10.4 to 75.5 percentage points "
+                     "(a factor 7.3)"),
+    (0.3333, 0.0, "narrows the model-error interval of P(stable) from 33.3 to 0.0 percentage points;"),
+    (0.0, 0.2, "widens the model-error interval of P(stable) from 0.0 to 20.0 percentage points;"),
+    (0.25, 0.2501, "leaves the model-error interval of P(stable) at 25.0 percentage points;"),
+])
+def test_the_comparison_says_whether_the_band_narrows_and_writes_the_widths_as_the_cards(result, wa, wb, words):
+    """The comparison said "narrows ... from 10.4 to 75.55" also when the dynamic law's
+    interval was the wider one, and wrote that width with two decimals where the model's card
+    above it writes one (default study: "from 75.5 to 10.41" beside "width 10.4 percentage points")."""
+    import copy
+
+    summaries = copy.deepcopy(result.summary["results"])
+    for name, width in zip(("m_coulomb", "m_ostermeyer"), (wa, wb)):
+        p = summaries[name]["p_stable"]
+        p["min"], p["max"], p["nominal"] = 0.3, 0.3 + width, 0.3
+    sentence = study._comparison(summaries)["sentence"]
+    assert words in sentence
+    from modelgen.report.html import _pp
+
+    for width in (wa, wb):   # the card's own width, the same digits
+        assert _pp(width).replace(" percentage points", "") in sentence

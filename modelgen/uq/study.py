@@ -655,10 +655,8 @@ def _comparison(summaries: dict, decomposition: dict | None = None) -> dict | No
     ci = b["sampling"]
     ratio = wa / wb if wb > 0 else float("inf")
     sentence = (
-        f"Replacing the {a['label']} law by the {b['label']} law narrows the model-error interval of "
-        f"P(stable) from {100 * wa:.1f} to {100 * wb:.2f} percentage points"
-        + (f" (a factor {ratio:.1f})" if math.isfinite(ratio) else "")
-        + f"; at the model's one operating point the nominal value moves from {100 * a['p_stable']['nominal']:.1f} % "
+        f"Replacing the {a['label']} law by the {b['label']} law {_band_change(wa, wb, ratio)}; at the model's "
+        f"one operating point the nominal value moves from {100 * a['p_stable']['nominal']:.1f} % "
         f"to {100 * b['p_stable']['nominal']:.1f} %."
     )
     parts = _decomposition_sentence(decomposition, a["label"], b["label"])
@@ -675,6 +673,20 @@ def _comparison(summaries: dict, decomposition: dict | None = None) -> dict | No
     if decomposition is not None:
         out["decomposition"] = decomposition
     return out
+
+
+def _band_change(wa: float, wb: float, ratio: float) -> str:
+    """How the model-error interval's width changes from ``wa`` to ``wb`` (probabilities), in
+    words and in percentage points written as every card of the report writes a width (one
+    decimal): "narrows ... from 75.5 to 10.4 percentage points (a factor 7.3)", "widens ...",
+    or "leaves ... at" when the two agree to that decimal."""
+    a, b = f"{100 * wa:.1f}", f"{100 * wb:.1f}"
+    if a == b:
+        return f"leaves the model-error interval of P(stable) at {a} percentage points"
+    verb = "narrows" if wb < wa else "widens"
+    factor = ratio if wb < wa else (wb / wa if wa > 0 else float("inf"))
+    return (f"{verb} the model-error interval of P(stable) from {a} to {b} percentage points"
+            + (f" (a factor {factor:.1f})" if math.isfinite(factor) else ""))
 
 
 def _decomposition_sentence(decomposition: dict | None, plain_label: str, rich_label: str) -> str:
