@@ -210,3 +210,33 @@ def test_the_comparison_says_whether_the_band_narrows_and_writes_the_widths_as_t
 
     for width in (wa, wb):   # the card's own width, the same digits
         assert _pp(width).replace(" percentage points", "") in sentence
+
+
+@pytest.mark.parametrize("draws, p, lo_below, n_valid", [
+    (np.full(200, -0.1), 1.0, 0.99, 200),                                # every draw stable
+    (np.r_[np.full(150, -0.1), np.full(50, np.nan)], 1.0, 0.98, 150),     # a quarter without a steady state
+])
+def test_monte_carlo_gives_an_exact_interval_and_its_valid_draws(result, monkeypatch, draws, p, lo_below, n_valid):
+    """--mc with every draw stable printed "1 ± 0 (N = 200)": a binomial standard error of 0,
+    as if 200 draws proved P = 1, and N the draws asked for, not those evaluated (a draw
+    without a steady state is left out). Now the exact (Clopper-Pearson) 95 % interval over the
+    valid draws: 200 stable of 200 give 0.9817 ... 1 (1 - 0.025^(1/200)), and the report says
+    how many draws were valid."""
+    import copy
+
+    from modelgen.report.html import render
+    from modelgen.runtime.executor import Executor
+    from modelgen.runtime.progress import Stages
+
+    assert draws.size <= study.MC_CHUNK      # one task
+    monkeypatch.setattr(study, "mc_chunk", lambda task: draws)
+    ms = copy.copy(result.models["m_coulomb"])
+    mc = study._monte_carlo(ms, study.StudyOptions(mc=draws.size, seed=1), Executor(), 0, Stages(quiet=True), None)
+    assert mc["p_stable"] == p and mc["n_valid"] == n_valid
+    assert mc["lo"] == pytest.approx(0.025 ** (1 / n_valid), rel=1e-12) and mc["lo"] < lo_below and mc["hi"] == 1.0
+    summary = copy.deepcopy(result.summary)
+    summary["results"]["m_coulomb"]["monte_carlo"] = mc
+    text = _text(render(summary, [], {}, {n: n for n in summary["results"]}))
+    row = text[text.index("Monte Carlo P(stable)"):][:200]
+    valid = f"{n_valid} draws" if n_valid == draws.size else f"{n_valid} valid of {draws.size} draws"
+    assert f"1 (95 % {mc['lo']:.3g} … 1; {valid})" in row and "± 0" not in row
