@@ -240,3 +240,27 @@ def test_monte_carlo_gives_an_exact_interval_and_its_valid_draws(result, monkeyp
     row = text[text.index("Monte Carlo P(stable)"):][:200]
     valid = f"{n_valid} draws" if n_valid == draws.size else f"{n_valid} valid of {draws.size} draws"
     assert f"1 (95 % {mc['lo']:.3g} … 1; {valid})" in row and "± 0" not in row
+
+
+def test_applications_csv_names_what_each_application_borrowed_also_without_draws(monkeypatch):
+    """With --identification-draws 0 the ``borrowed`` column (written beside P(stable | data))
+    was missing from applications.csv while ``pooling.n_borrowing`` counted the borrowing
+    applications (5 of 20 on a 20-application procedure): which applications took which
+    parameters from the population was left to the reason text. The column is there whenever
+    the population was fitted."""
+    from modelgen.runtime.progress import Stages
+    from modelgen.uq import addons
+
+    monkeypatch.setattr(addons, "_frozen_limits", lambda studies: {})
+    monkeypatch.setattr(addons, "_decomposition", lambda *args: None)
+    ms = _model_study("m_ostermeyer", "Ostermeyer", 2, seed=1)
+    ms.summary["pooling"] = {"available": True, "n_borrowing": 1}
+    ms.records[5].status, ms.records[5].borrowed = "non-identifiable", ("alpha", "beta")
+    addons.run_addons({"m_ostermeyer": ms}, {}, study.StudyOptions(identification_draws=0, extremes_check=False,
+                                                                   sweeps=False), Stages(quiet=True))
+    assert "p_stable_given_data" not in ms.columns
+    assert list(ms.columns["borrowed"]) == [""] * 5 + ["alpha,beta"] + [""] * 54
+    summary = {"results": {"m_ostermeyer": ms.summary}}
+    header, rows = write.application_rows(study.StudyResult(summary, {"m_ostermeyer": ms}, np.zeros(60), {},
+                                                            np.arange(1, 61), {}))
+    assert "borrowed" in header and [r["borrowed"] for r in rows if r["borrowed"]] == ["alpha,beta"]

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import checks, decomposition, operating
+from .pooled import borrowed_column
 from .tasks import law_of
 from ..runtime.progress import Stages
 
@@ -44,6 +45,8 @@ def run_addons(studies: dict, sims: dict, options, stages: Stages) -> dict:
             _matrix_model_entries(ms, options)
         else:
             _checks(ms, k, options, stages)
+        if ms.summary.get("pooling", {}).get("available") and "borrowed" not in ms.columns:
+            ms.columns["borrowed"] = borrowed_column(ms.records)   # also without P(stable | data)
     symbolic = {name: ms for name, ms in studies.items() if ms.fe is None}
     frozen = _frozen_limits(symbolic)
     for name, ms in studies.items():

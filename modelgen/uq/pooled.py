@@ -511,6 +511,11 @@ def stability_probabilities(ms, s: np.ndarray, seed, n_draws: int) -> tuple[dict
                   f"stable draws of its posterior, {k} under each of {B} population replicates (applications "
                   "without a covariance: their 0/1 verdict); sd = sqrt(E_b[sum_i p_ib (1 - p_ib)] / n^2 + "
                   "Var_b(mean_i p_ib)), lo/hi = expected -+ 1.96 sd"}}
-    columns = {"p_stable_given_data": verdict,
-               "borrowed": np.array([",".join(r.borrowed) for r in ms.records], dtype=object)}
+    columns = {"p_stable_given_data": verdict, "borrowed": borrowed_column(ms.records)}
     return entry, columns
+
+
+def borrowed_column(records: list) -> np.ndarray:
+    """applications.csv column ``borrowed``: per application the parameters it takes from the
+    procedure's population (comma-separated; empty for one that borrows nothing)."""
+    return np.array([",".join(r.borrowed) for r in records], dtype=object)
