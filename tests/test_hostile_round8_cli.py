@@ -148,3 +148,31 @@ def test_a_full_disk_while_run_writes_its_outputs_is_one_line_and_the_folder_sta
                     "are replaced only when complete, so the earlier ones are as they were")
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["p.csv", "study"]
+
+
+@pytest.mark.parametrize("command", ["run", "fit"])
+@pytest.mark.parametrize("spelling", [".", "absolute", "./"])
+def test_the_current_folder_is_not_an_output_folder(guarded, capsys, tmp_path, monkeypatch, command, spelling):
+    """``--out .`` in an empty folder (or an earlier output one has cd'd into) was swapped
+    away at the end: the results appeared under the same name, but the shell stayed in the
+    deleted folder (``ls`` showed nothing, a file saved there next was lost). Refused in one
+    line before any work."""
+    data = _procedure(tmp_path / "p.csv")
+    here = tmp_path / "here"
+    here.mkdir()
+    monkeypatch.chdir(here)
+    out = {"absolute": str(here), ".": ".", "./": "./"}[spelling]
+    argv = [command, "--data", data, "--out", out] + (["--models", "hoffmann_coulomb"] if command == "run"
+                                                      else ["--model", "hoffmann_coulomb"])
+    line = one_line(capsys, argv)
+    assert "--out" in line and "is the current folder" in line
+    assert here.is_dir() and os.path.samefile(os.getcwd(), here) and list(here.iterdir()) == []
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["here", "p.csv"]
+
+
+def test_a_folder_beside_or_inside_the_current_one_is_still_an_output_folder(capsys, tmp_path, monkeypatch):
+    (tmp_path / "here").mkdir()
+    monkeypatch.chdir(tmp_path / "here")
+    for out in ("study", "../beside"):           # inside the current folder, beside it: fine
+        StagedFolder(out, "run").discard()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["here"] and list((tmp_path / "here").iterdir()) == []

@@ -132,6 +132,10 @@ class StagedFolder:
                             "(it names no folder)") from None
         if self.target.parent == self.target:
             raise UserError(f"{option}: {text!r} cannot be an output folder (it is the file system root)")
+        if self.target == _current_folder():
+            raise UserError(f"{option}: {text!r} is the current folder: the output folder is replaced as a whole at "
+                            "the end, which would leave this shell (and every program working in it) in a deleted "
+                            f"folder; give a folder inside it ({option} study) or run from its parent")
         self.parent = self.target.parent
         self._check_parent(text)
         recover_stale(self.target)
@@ -194,6 +198,13 @@ class StagedFolder:
             self.commit()
         else:
             self.discard()
+
+
+def _current_folder() -> Path | None:
+    try:
+        return Path.cwd().resolve()
+    except (OSError, RuntimeError):   # the current folder was deleted
+        return None
 
 
 def _free_name(target: Path) -> Path:
