@@ -42,3 +42,11 @@ class ExecutionError(UserError):
     """
 
     exit_code = 1
+
+
+#: why a file name that is not UTF-8 text is refused: a Latin-1 name on a mounted share
+#: arrives as surrogates, which the Parquet reader, the content hashes and the outputs cannot
+#: encode (each ended in a traceback)
+NOT_TEXT_NAME = ("the file name is not UTF-8 text (its other bytes shown as \\x..): the readers and the outputs "
+                 "(summary.json, report.html) name files as text; rename it, or give a link to it with a UTF-8 name")
+

@@ -29,7 +29,7 @@ from pathlib import Path
 
 from . import paths
 from .runtime.atomic import write_bytes
-from .errors import ModelFileError, UserError
+from .errors import NOT_TEXT_NAME, ModelFileError, UserError
 from .symbolic.spec import ModelSpec, Parameter, read_model, read_toml
 
 
@@ -139,6 +139,10 @@ def resolve(name_or_path) -> Path:
     """Path of a shipped model name or of a user's model file."""
     text = str(name_or_path)
     shown = text if len(text) <= 80 else "…" + text[-79:]   # the file name is at the end
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:   # a Latin-1 name on a mounted share: shown escaped
+        raise UserError(f"{os.fsencode(text).decode('utf-8', 'backslashreplace')}: {NOT_TEXT_NAME}") from None
     looks_like_path = isinstance(name_or_path, Path) or text.endswith(".toml") or os.sep in text
     if looks_like_path:
         path = Path(text).expanduser()

@@ -176,3 +176,40 @@ def test_a_folder_beside_or_inside_the_current_one_is_still_an_output_folder(cap
     for out in ("study", "../beside"):           # inside the current folder, beside it: fine
         StagedFolder(out, "run").discard()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["here"] and list((tmp_path / "here").iterdir()) == []
+
+
+# ----------------------------------------------------------------------------- file names
+
+
+def _latin1_folder(tmp_path: Path) -> Path:
+    """A folder whose name holds a byte that is not UTF-8 (a Latin-1 'ÿ' on a mounted share)."""
+    folder = tmp_path / os.fsdecode(b"M\xffssung")
+    try:
+        folder.mkdir()
+    except (OSError, UnicodeEncodeError):
+        pytest.skip("this file system takes UTF-8 names only")
+    return folder
+
+
+@pytest.mark.parametrize("what", ["run --data", "data info", "run --models", "simulate LAW"])
+def test_a_file_name_that_is_not_utf8_is_one_line(guarded, capsys, tmp_path, what):
+    """Such a name ended in a traceback: UnicodeEncodeError (surrogates not allowed) from the
+    Parquet/CSV reader for a measurement file, from the content hash for a model file, from
+    the generated module's seal for a law. Now one line showing the bytes escaped."""
+    import shutil
+
+    from modelgen.paths import models_dir
+
+    folder = _latin1_folder(tmp_path)
+    data = _procedure(folder / "p.csv")
+    for name in ("hoffmann_coulomb.toml", "hoffmann.toml", "coulomb.toml"):
+        shutil.copy(models_dir() / name, folder / name)
+    plain = _procedure(tmp_path / "plain.csv")
+    argv = {"run --data": ["run", "--data", data, "--models", "hoffmann_coulomb", "--out", tmp_path / "out", "-q"],
+            "data info": ["data", "info", data],
+            "run --models": ["run", "--data", plain, "--models", folder / "hoffmann_coulomb.toml",
+                             "--out", tmp_path / "out", "-q"],
+            "simulate LAW": ["simulate", folder / "coulomb.toml", "--inputs", plain]}[what]
+    line = one_line(capsys, argv)
+    assert "not UTF-8 text" in line and "M\\xffssung" in line
+    assert not (tmp_path / "out").exists()

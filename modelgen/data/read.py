@@ -31,7 +31,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from ..errors import DataFileError, UserError
+from ..errors import NOT_TEXT_NAME, DataFileError, UserError
 from .options import ReadOptions
 from .validate import READER_COLUMNS, Preparation, apply_preparation, prepare_application
 
@@ -204,7 +204,13 @@ def _brief(exc: BaseException, limit: int = 160) -> str:
 
 def _check_readable(path: Path) -> None:
     """Only an existing, readable, non-empty *regular* file is opened (a FIFO or device
-    named ``.csv`` would block or never end)."""
+    named ``.csv`` would block or never end), under a name that is text (UTF-8): a name with
+    other bytes (a Latin-1 name on a mounted share) ended in a traceback from the Parquet and
+    CSV readers, and could not be written into summary.json and report.html."""
+    try:
+        os.fspath(path).encode("utf-8")
+    except UnicodeEncodeError:
+        raise DataFileError(NOT_TEXT_NAME, source=os.fsencode(path).decode("utf-8", "backslashreplace")) from None
     try:
         info = os.stat(path)
     except FileNotFoundError:

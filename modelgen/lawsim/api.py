@@ -5,6 +5,8 @@ See ``docs/model-files.md`` (section *Simulating a law on its own*) and ``modelg
 
 from __future__ import annotations
 
+import os
+
 import re
 from collections.abc import Mapping
 from pathlib import Path
@@ -22,8 +24,13 @@ STEADY = "steady"
 
 
 def _law_path(law) -> Path:
+    from ..errors import NOT_TEXT_NAME
     from ..paths import models_dir
 
+    try:
+        os.fspath(law).encode("utf-8")
+    except UnicodeEncodeError:
+        raise UserError(NOT_TEXT_NAME, source=os.fsencode(law).decode("utf-8", "backslashreplace")) from None
     path = Path(law)
     shipped = models_dir()
     if not path.exists() and path.parent == Path(".") and (shipped / path.name).is_file():

@@ -615,10 +615,11 @@ def _monte_carlo(ms: ModelStudy, opts: StudyOptions, executor: Executor, model_i
     v = np.concatenate(parts) if parts else np.empty(0)
     x = cdf.finite(v)
     p = cdf.p_stable(x)
-    lo, hi = sampling.binomial_interval(p, float(x.size), opts.ci_level)
+    level = ms.summary.get("sampling", {}).get("level", 0.95)   # the level of the sampling interval
+    lo, hi = sampling.binomial_interval(p, float(x.size), level)
     return {"n": int(opts.mc), "n_valid": int(x.size), "p_stable": p,
             "std_error": math.sqrt(p * (1 - p) / x.size) if x.size else float("nan"),
-            "lo": lo, "hi": hi, "level": opts.ci_level,   # exact (Clopper-Pearson): not 0 wide where all agree
+            "lo": lo, "hi": hi, "level": level,   # exact (Clopper-Pearson): not 0 wide where all agree
             "max_real": cdf.moments(x),
             "distribution": "joint normal of the parameters in model units (log where all positive)",
             "log_parameters": [k for k, m in zip(ms.parameter_names, log_mask) if m]}
