@@ -264,3 +264,26 @@ def test_applications_csv_names_what_each_application_borrowed_also_without_draw
     header, rows = write.application_rows(study.StudyResult(summary, {"m_ostermeyer": ms}, np.zeros(60), {},
                                                             np.arange(1, 61), {}))
     assert "borrowed" in header and [r["borrowed"] for r in rows if r["borrowed"]] == ["alpha,beta"]
+
+
+def test_the_reading_table_counts_the_applications_whose_samples_it_sums(result):
+    """The reader's totals are those of the applications it passed (a failed application is
+    not analysed), but the row "analysed" gave the count of every application: "7767 |
+    20" on a file of 20 applications of which the reader failed 4 (data info: "7,767 analysed
+    in 16 ok applications"). And its NaN/inf values (per signal) stood under the bridged
+    samples as "of which", 1202 of 499."""
+    import copy
+
+    from modelgen.report.html import render
+
+    summary = copy.deepcopy(result.summary)
+    summary["data"]["info"].update(n_applications=60, n_ok=56)
+    text = _text(render(summary, [], {}, {n: n for n in summary["results"]}))
+    text = re.sub(r"\s+", " ", text.replace("\xa0", " ")).replace(" )", ")")
+    assert ("analysed (the 56 applications the reader passed; the 4 it failed are not analysed, their own counts "
+            "are in applications.csv) 300000 56") in text
+    assert "of which NaN/inf" not in text and "NaN/inf values in them (per signal: one sample can miss several) 80" \
+        in text
+    summary["data"]["info"]["n_ok"] = 60
+    text = _text(render(summary, [], {}, {n: n for n in summary["results"]}))
+    assert "analysed 300000 60" in text
