@@ -287,3 +287,17 @@ def test_the_reading_table_counts_the_applications_whose_samples_it_sums(result)
     summary["data"]["info"]["n_ok"] = 60
     text = _text(render(summary, [], {}, {n: n for n in summary["results"]}))
     assert "analysed 300000 60" in text
+
+
+@pytest.mark.parametrize("k, n", [(3970, 4000), (637, 2000), (1, 8), (461, 461), (0, 461), (147, 461)])
+def test_the_headlines_two_shares_add_up_to_100(result, k, n):
+    """The headline printed P(stable) and its complement each rounded on its own: 3970 stable
+    applications of 4000 read "99.2 % ... give a stable brake model (0.7 % a self-excited
+    ...)" (700 of the possible counts of 400 to 4000 applications did so)."""
+    import copy
+
+    summaries = copy.deepcopy(result.summary["results"])
+    summaries["m_ostermeyer"]["p_stable"]["nominal"] = k / n
+    text = study._headline(summaries)
+    stable, unstable = re.search(r"([\d.]+) % of the procedure's .*?\(([\d.]+) % a self-excited", text).groups()
+    assert stable == f"{100 * k / n:.1f}" and float(stable) + float(unstable) == pytest.approx(100.0, abs=1e-9)

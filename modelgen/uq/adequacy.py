@@ -129,7 +129,8 @@ def _sentence(label: str, reasons: list, determined: bool, n_usable: int, n_fitt
     else:
         sentence = f"The {label} law does not describe these data: " + "; ".join(reasons) + "."
     if not determined:
-        sentence += (f" Its P(stable) is not determined: {n_usable} of {n_fitted} applications are usable, "
+        sentence += (f" Its P(stable) is not determined: {n_usable} of {n_fitted} applications "
+                     f"{'is' if n_usable == 1 else 'are'} usable, "
                      "a minority cannot stand for the procedure.")
     return sentence
 

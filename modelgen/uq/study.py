@@ -32,6 +32,7 @@ import numpy as np
 from . import adequacy, bootstrap, cdf, fuzzy, longrun, sampling
 from ..runtime.executor import Executor, chunks
 from ..runtime.progress import Stages
+from ..runtime.wording import count
 from ..fe.model import FEModel, is_matrix_model
 from .addons import run_addons
 from ..workspace import Workspace
@@ -708,11 +709,12 @@ def _headline(summaries: dict, decomposition: dict | None = None) -> str:
                        if s.get("adequacy", {}).get("sentence"))
     if not p.get("determined", True):
         return warning or (f"With the {r['label']} friction law P(stable) is not determined "
-                           f"({r['n_applications']} usable applications).")
-    text = (f"With the {r['label']} friction law, {100 * p['nominal']:.1f} % of the procedure's "
+                           f"({count(r['n_applications'], 'usable application')}).")
+    stable = f"{100 * p['nominal']:.1f}"
+    text = (f"With the {r['label']} friction law, {stable} % of the procedure's "
             f"{r['n_applications']} usable applications give a stable brake model "
-            f"({100 * (1 - p['nominal']):.1f} % a self-excited, potentially squealing one) at the model's one "
-            f"operating point.")
+            f"({100 - float(stable):.1f} % a self-excited, potentially squealing one) at the model's one "
+            f"operating point.")   # the two shares as printed add up to 100.0
     if decomposition and decomposition.get("available"):
         d = decomposition
         plain = summaries.get(d["models"][0], {}).get("label", d["models"][0])
