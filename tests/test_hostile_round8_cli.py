@@ -213,3 +213,33 @@ def test_a_file_name_that_is_not_utf8_is_one_line(guarded, capsys, tmp_path, wha
     line = one_line(capsys, argv)
     assert "not UTF-8 text" in line and "M\\xffssung" in line
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("mode", [0o700, 0o2770, 0o750])
+def test_a_replaced_output_folder_keeps_the_mode_of_the_folder_it_replaces(tmp_path, mode):
+    """The folder is replaced as a whole, and the new one had the mode a plain mkdir gives:
+    an empty folder made private (0700) came back 0755, readable by every user of the
+    machine; one shared with its group (setgid 2770) lost the group's access."""
+    import stat
+
+    out = tmp_path / "study"
+    out.mkdir()
+    os.chmod(out, mode)
+    with StagedFolder(out, "run") as staging:
+        (staging.path / "summary.json").write_text("{}")
+    assert stat.S_IMODE(out.stat().st_mode) == mode and (out / "summary.json").read_text() == "{}"
+    with StagedFolder(out, "run") as staging:             # the next run into the same folder, too
+        (staging.path / "summary.json").write_text('{"again": 1}')
+    assert stat.S_IMODE(out.stat().st_mode) == mode
+
+
+def test_a_new_output_folder_has_the_mode_of_a_plain_mkdir(tmp_path):
+    import stat
+
+    mask = os.umask(0o022)
+    try:
+        with StagedFolder(tmp_path / "new", "run") as staging:
+            (staging.path / "summary.json").write_text("{}")
+    finally:
+        os.umask(mask)
+    assert stat.S_IMODE((tmp_path / "new").stat().st_mode) == 0o755

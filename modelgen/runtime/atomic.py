@@ -144,10 +144,22 @@ class StagedFolder:
         tag = f".{self.target.name}.staging-{_host()}-{os.getpid()}-"
         try:
             self.path = Path(tempfile.mkdtemp(prefix=tag, dir=self.parent))
-            os.chmod(self.path, 0o777 & ~_umask())   # the folder's mode as a plain mkdir would give it
+            os.chmod(self.path, self._mode())
         except OSError as exc:
             raise UserError(f"{option}: cannot write beside {text!r} ({exc.strerror}); the output folder's "
                             "parent must be writable") from None
+
+    def _mode(self) -> int:
+        """The staging folder's mode: that of the folder it replaces (a folder made private,
+        0700, or shared with its group, 2770, stays so: it came back 0755, readable by all),
+        with its group where this process may give it; else what a plain mkdir gives."""
+        if not self.target.is_dir():
+            return 0o777 & ~_umask()
+        info = self.target.stat()
+        with contextlib.suppress(OSError):
+            if info.st_gid != self.path.stat().st_gid:
+                os.chown(self.path, -1, info.st_gid)
+        return stat.S_IMODE(info.st_mode)
 
     def _check_parent(self, text: str) -> None:
         try:
