@@ -243,3 +243,19 @@ def test_a_new_output_folder_has_the_mode_of_a_plain_mkdir(tmp_path):
     finally:
         os.umask(mask)
     assert stat.S_IMODE((tmp_path / "new").stat().st_mode) == 0o755
+
+
+def test_data_info_says_its_trimmed_count_is_of_the_ok_applications(tmp_path, capsys):
+    """The reader's totals are the ok applications' (a failed one is not analysed), but the
+    line read 'trimmed ... (in 16 of 20 applications)' on a file of 20 of which 4 failed, as
+    if 4 had not been trimmed."""
+    import numpy as np
+    from test_hostile_round7_data import _csv, _procedure as _stops
+
+    rows, _ = _stops(n_app=3)
+    i = int(np.flatnonzero(rows[:, 1] == 2)[100])
+    rows[i:i + 100, 3] = np.nan                     # 1 s without temperature: application 2 fails
+    path = _csv(tmp_path / "g.csv", rows)
+    assert main(["data", "info", str(path)]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("trimmed"))
+    assert "(in 2 of the 2 ok applications)" in line, line

@@ -37,13 +37,14 @@ def _fmt_spread(spread, unit):
 
 
 def _preparation_lines(prep: dict, n_apps: int) -> list[str]:
-    """The reader's decisions over all applications, for ``data info``."""
+    """The reader's decisions over the ``n_apps`` applications it passed (their totals: a
+    failed application is not analysed), for ``data info``."""
     o = prep["options"]
     lines = [
         f"contact       loaded phase where F_n > {100 * o['contact']:g} % of each application's plateau "
         f"(95th percentile of |F_n|), held {_count(o['contact_hold'], 'sample')}",
         f"trimmed       {_count(prep['trimmed_before'], 'sample')} before, {prep['trimmed_after']:,} after the "
-        f"loaded phase (in {prep['applications_trimmed']} of {_count(n_apps, 'application')}); "
+        f"loaded phase (in {prep['applications_trimmed']} of the {_count(n_apps, 'ok application')}); "
         f"{prep['n_analysed']:,} analysed",
         f"bridged       {_count(prep['n_bridged'], 'sample')} with a missing value in "
         f"{_count(prep['applications_bridged'], 'application')} (NaN/inf {prep['n_nonfinite']:,}, spikes "
@@ -120,7 +121,7 @@ def _info_lines(summary: dict, per_application: bool, plot_out) -> list[str]:
         lines.append("columns       " + ", ".join(f"{k}={v}" for k, v in summary["columns"].items()))
     if "profile" in summary:
         lines += _profile_lines(summary, per_application)
-    lines += _preparation_lines(summary["preparation"], summary["n_applications"])
+    lines += _preparation_lines(summary["preparation"], summary.get("n_ok", summary["n_applications"]))
     problems = summary["problems"]
     lines.append(f"problems      {len(problems) or 'none'}")
     lines += [f"  {p}" for p in problems]
