@@ -301,3 +301,35 @@ def test_the_headlines_two_shares_add_up_to_100(result, k, n):
     text = study._headline(summaries)
     stable, unstable = re.search(r"([\d.]+) % of the procedure's .*?\(([\d.]+) % a self-excited", text).groups()
     assert stable == f"{100 * k / n:.1f}" and float(stable) + float(unstable) == pytest.approx(100.0, abs=1e-9)
+
+
+def _sweeps(n: int, lost: int) -> dict:
+    """The two sweep entries of a model of ``n`` applications, ``lost`` of them without a
+    steady state at the last reference value and the largest time-scale factor."""
+    k = 5
+    ref = {"available": True, "quantity": "abs(r)", "q_ref": [100.0 * (i + 1) for i in range(k)],
+           "p_stable": [0.3, 0.31, 0.32, 0.33, 0.5], "n_valid": [n] * (k - 1) + [n - lost], "q_median": 300.0,
+           "choices": {c: {"p_stable": 0.32, "n_valid": n} for c in ("median", "per-application", "model")}}
+    ts = {"available": True, "exponents": {"alpha": -1.0}, "frozen_limit": None, "frozen_limit_reason": "none",
+          "largest_departure": {"pp": 1.0, "factor": 10.0}, "factors": [0.1, 1.0, 10.0],
+          "p_stable": [0.32, 0.32, 0.5], "max_real": {"median": [0.01, 0.01, 0.02]}, "n_valid": [n, n, n - lost]}
+    return {"reference_sensitivity": ref, "time_scale_sweep": ts}
+
+
+@pytest.mark.parametrize("lost", [0, 7])
+def test_the_sweeps_say_where_applications_have_no_steady_state(result, lost):
+    """A sweep point where some applications have no valid steady state gave P(stable) over
+    the others, with nothing in the report to say the share was of fewer applications
+    (summary.json's n_valid alone counted them)."""
+    import copy
+
+    from modelgen.report.html import render
+
+    summary = copy.deepcopy(result.summary)
+    r = summary["results"]["m_ostermeyer"]
+    r.update(_sweeps(r["n_applications"], lost))
+    text = re.sub(r"\s+", " ", _text(render(summary, [], {}, {n: n for n in summary["results"]})))
+    n = r["n_applications"]
+    note = f"at some, only {n - lost} of the {n} are evaluated, and P(stable) there is the share of those"
+    row = f"applications evaluated (of {n}; P(stable) is the share of these) {n} {n} {n - lost}"
+    assert (note in text and row in text) if lost else (note not in text and "applications evaluated" not in text)
