@@ -259,3 +259,17 @@ def test_data_info_says_its_trimmed_count_is_of_the_ok_applications(tmp_path, ca
     assert main(["data", "info", str(path)]) == 0
     line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("trimmed"))
     assert "(in 2 of the 2 ok applications)" in line, line
+
+
+@pytest.mark.parametrize("length", [240, 256])
+@pytest.mark.skipif(not hasattr(os, "pathconf"), reason="POSIX name limits")
+def test_an_output_folder_name_too_long_for_its_staging_folder_is_one_line(guarded, capsys, tmp_path, length):
+    """A name of 256 bytes (over NAME_MAX) ended in a traceback (OSError: File name too long)
+    from the first look at the folder; one of 240 was refused only when the staging folder
+    beside it could not be made ('the output folder's parent must be writable', which it was)."""
+    data = _procedure(tmp_path / "p.csv")
+    out = tmp_path / ("x" * length)
+    line = one_line(capsys, ["run", "--data", data, "--models", "hoffmann_coulomb", "--out", out])
+    limit = os.pathconf(tmp_path, "PC_NAME_MAX")
+    assert "--out" in line and "is too long" in line and f"the file system takes {limit}" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["p.csv"]

@@ -138,16 +138,30 @@ class StagedFolder:
                             f"folder; give a folder inside it ({option} study) or run from its parent")
         self.parent = self.target.parent
         self._check_parent(text)
+        tag = f".{self.target.name}.staging-{_host()}-{os.getpid()}-"
+        self._check_name_length(tag)
         recover_stale(self.target)
         self._check_target(text)
         check_inputs_outside(self.target, inputs, option, text)
-        tag = f".{self.target.name}.staging-{_host()}-{os.getpid()}-"
         try:
             self.path = Path(tempfile.mkdtemp(prefix=tag, dir=self.parent))
             os.chmod(self.path, self._mode())
         except OSError as exc:
             raise UserError(f"{option}: cannot write beside {text!r} ({exc.strerror}); the output folder's "
                             "parent must be writable") from None
+
+    def _check_name_length(self, tag: str) -> None:
+        """The staging folder's name (``tag`` and 8 random characters) must fit the file
+        system beside the target: a name over its limit ended in a traceback (File name too
+        long) from the first look at the target."""
+        try:
+            limit = os.pathconf(self.parent, "PC_NAME_MAX")
+        except (OSError, ValueError, AttributeError):
+            limit = 255
+        need = len(tag.encode("utf-8", "surrogateescape")) + 8
+        if need > limit:
+            raise UserError(f"{self.option}: the folder name {self.target.name[:40]!r}... is too long: the staging "
+                            f"folder beside it needs {need} bytes, the file system takes {limit}; give a shorter name")
 
     def _mode(self) -> int:
         """The staging folder's mode: that of the folder it replaces (a folder made private,
