@@ -215,7 +215,7 @@ def test_a_file_name_that_is_not_utf8_is_one_line(guarded, capsys, tmp_path, wha
     assert not (tmp_path / "out").exists()
 
 
-@pytest.mark.parametrize("mode", [0o700, 0o2770, 0o750])
+@pytest.mark.parametrize("mode", [0o700, 0o2770, 0o750, 0o300])
 def test_a_replaced_output_folder_keeps_the_mode_of_the_folder_it_replaces(tmp_path, mode):
     """The folder is replaced as a whole, and the new one had the mode a plain mkdir gives:
     an empty folder made private (0700) came back 0755, readable by every user of the

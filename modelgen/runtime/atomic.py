@@ -145,7 +145,8 @@ class StagedFolder:
         check_inputs_outside(self.target, inputs, option, text)
         try:
             self.path = Path(tempfile.mkdtemp(prefix=tag, dir=self.parent))
-            os.chmod(self.path, self._mode())
+            self.mode = self._mode()
+            os.chmod(self.path, self.mode | stat.S_IRWXU)   # its own files are written and listed first
         except OSError as exc:
             raise UserError(f"{option}: cannot write beside {text!r} ({exc.strerror}); the output folder's "
                             "parent must be writable") from None
@@ -202,6 +203,7 @@ class StagedFolder:
         """Write the provenance marker, then put the staged folder in place of the target (one
         rename or an atomic exchange)."""
         write_text(self.path / MARKER, marker_text(self.path, self.command))
+        os.chmod(self.path, self.mode)
         if self.target.is_dir() and not self.target.is_symlink():
             try:  # a file saved into the folder while the command ran is not lost either
                 check_replaceable(self.target, self.command, self.option, self.text)
