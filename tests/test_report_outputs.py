@@ -333,3 +333,23 @@ def test_the_sweeps_say_where_applications_have_no_steady_state(result, lost):
     note = f"at some, only {n - lost} of the {n} are evaluated, and P(stable) there is the share of those"
     row = f"applications evaluated (of {n}; P(stable) is the share of these) {n} {n} {n - lost}"
     assert (note in text and row in text) if lost else (note not in text and "applications evaluated" not in text)
+
+
+def test_the_extremes_check_sentence_gives_the_tolerance_it_used(result):
+    """The report said "no extreme moved beyond 1e-7 relative" where the check counts a move
+    only above 1e-4 (1 + |max Re|) (``moved_tolerance``; gains below it are the optimiser's
+    last digits): a threshold a thousand times smaller than the one applied."""
+    import copy
+
+    from modelgen.report.html import render
+
+    summary = copy.deepcopy(result.summary)
+    alphas = summary["results"]["m_ostermeyer"]["fuzzy"]["alpha"]
+    summary["results"]["m_ostermeyer"]["fuzzy"]["extremes_check"] = {
+        "run": True, "alpha": alphas, "moved": [0] * len(alphas), "moved_tolerance": 1e-4,
+        "largest_gain": [2.5e-6] + [0.0] * (len(alphas) - 1), "verdicts_changed": [0] * len(alphas),
+        "any_verdict_changed": False, "lower": [0.1] * len(alphas), "upper": [0.2] * len(alphas), "evaluations": 99}
+    text = re.sub(r"\s+", " ", _text(render(summary, [], {}, {n: n for n in summary["results"]})))
+    assert "1e-7" not in text
+    assert ("no extreme moved by more than 0.0001 × (1 + |max Re|) 1/s (largest relative gain 2.5e-06): the grid "
+            "held them") in text
