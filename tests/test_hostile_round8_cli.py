@@ -107,6 +107,11 @@ def test_a_full_disk_inside_a_staged_folder_leaves_the_earlier_output_as_it_was(
     assert line.startswith(f"cannot write {str(out / 'applications.csv')!r}: No space left on device")
 
 
+def test_a_permission_error_is_not_called_a_write():
+    line = atomic.environment_failure(PermissionError(errno.EACCES, "Permission denied", "/x/cache/index.json"))
+    assert line.startswith("cannot use '/x/cache/index.json': Permission denied")
+
+
 def test_an_error_that_is_not_the_machines_is_not_reworded():
     assert atomic.environment_failure(FileNotFoundError(errno.ENOENT, "No such file or directory", "x")) is None
 

@@ -329,6 +329,10 @@ def _replace_folder(staged: Path, target: Path) -> None:
 ENVIRONMENT_ERRNOS = frozenset(getattr(errno, name) for name in (
     "ENOSPC", "EDQUOT", "EFBIG", "EROFS", "EACCES", "EPERM", "EIO", "EMFILE", "ENFILE") if hasattr(errno, name))
 
+#: of those, the ones only a write meets
+_FULL_ERRNOS = frozenset(getattr(errno, name) for name in ("ENOSPC", "EDQUOT", "EFBIG", "EROFS")
+                         if hasattr(errno, name))
+
 _STAGED_PART = re.compile(r"^\.(?P<name>.+)\.(?:staging|old)-[A-Za-z0-9_]+-\d+-[^/]*$")
 _TEMP_PART = re.compile(r"^\.(?P<name>.+)\.(?:tmp-[A-Za-z0-9_]+-\d+-[0-9a-f]+|[A-Za-z0-9_]+\.tmp)$")
 
@@ -350,7 +354,8 @@ def environment_failure(exc: OSError) -> str | None:
     if exc.errno not in ENVIRONMENT_ERRNOS:
         return None
     where = f" {public_path(exc.filename)!r}" if exc.filename else ""
-    return (f"cannot write{where}: {exc.strerror or os.strerror(exc.errno)}; outputs are replaced only when "
+    verb = "cannot write" if exc.errno in _FULL_ERRNOS else "cannot use"   # a permission may be a read's
+    return (f"{verb}{where}: {exc.strerror or os.strerror(exc.errno)}; outputs are replaced only when "
             "complete, so the earlier ones are as they were")
 
 
