@@ -219,5 +219,5 @@ def test_counts_in_console_messages_agree_with_their_number(tmp_path, capsys):
     assert "(1 application, " in text and "1 applications" not in text
     assert main(["data", "info", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "analysed in 1 ok application (" in text and "of 1 application)" in text
+    assert "analysed in 1 ok application (" in text and "of the 1 ok application)" in text
     assert "1 applications" not in text and "application(s)" not in text
