@@ -157,3 +157,199 @@ def test_report_gives_p_stable_given_data_where_it_was_computed(result, tmp_path
     html = render(summary, [], {}, {n: n for n in summary["results"]})
     row = html[html.index("P(stable | data): each"):]
     assert "0.326 (0.315 … 0.338); the fitted law leaves a misfit" in row[:row.index("</tr>")]
+
+
+def _text(html: str) -> str:
+    import html as htmllib
+
+    body = re.sub(r"<(script|style)[^>]*>.*?</\1>|<img[^>]*>", "", html, flags=re.S)
+    return htmllib.unescape(re.sub(r"\s+", " ", re.sub(r"<[^>]+>", " ", body)))
+
+
+def test_the_report_says_each_model_has_its_own_block_length(result):
+    """The report's note on the sampling interval said "the block length is the procedure's,
+    one for every model", beside a key-numbers table with 36 (Coulomb) and 35 (Ostermeyer) in
+    the default study: each model's length comes from its own series since the per-model rule."""
+    import copy
+
+    from modelgen.report.html import render
+
+    summary = copy.deepcopy(result.summary)
+    text = _text(render(summary, [], {}, {n: n for n in summary["results"]}))
+    assert "one for every model" not in text
+    assert "each model has its own block length" in text and "whichever other models run beside it" in text
+    for r in summary["results"].values():
+        r["bootstrap"]["block_length"], r["bootstrap"]["block_length_from"] = 12.0, "--block-length"
+    text = _text(render(summary, [], {}, {n: n for n in summary["results"]}))
+    assert "the block length is fixed by --block-length (12 applications)" in text
+    assert "each model has its own" not in text
+
+
+@pytest.mark.parametrize("wa, wb, words", [
+    (0.7549, 0.1041, "narrows the model-error interval of P(stable) from 75.5 to 10.4 percentage points "
+                     "(a factor 7.3)"),
+    (0.1041, 0.7549, "widens the model-error interval of P(stable) from 10.4 to 75.5 percentage points "
+                     "(a factor 7.3)"),
+    (0.3333, 0.0, "narrows the model-error interval of P(stable) from 33.3 to 0.0 percentage points;"),
+    (0.0, 0.2, "widens the model-error interval of P(stable) from 0.0 to 20.0 percentage points;"),
+    (0.25, 0.2501, "leaves the model-error interval of P(stable) at 25.0 percentage points;"),
+])
+def test_the_comparison_says_whether_the_band_narrows_and_writes_the_widths_as_the_cards(result, wa, wb, words):
+    """The comparison said "narrows ... from 10.4 to 75.55" also when the dynamic law's
+    interval was the wider one, and wrote that width with two decimals where the model's card
+    above it writes one (default study: "from 75.5 to 10.41" beside "width 10.4 percentage points")."""
+    import copy
+
+    summaries = copy.deepcopy(result.summary["results"])
+    for name, width in zip(("m_coulomb", "m_ostermeyer"), (wa, wb)):
+        p = summaries[name]["p_stable"]
+        p["min"], p["max"], p["nominal"] = 0.3, 0.3 + width, 0.3
+    sentence = study._comparison(summaries)["sentence"]
+    assert words in sentence
+    from modelgen.report.html import _pp
+
+    for width in (wa, wb):   # the card's own width, the same digits
+        assert _pp(width).replace(" percentage points", "") in sentence
+
+
+@pytest.mark.parametrize("draws, p, lo_below, n_valid", [
+    (np.full(200, -0.1), 1.0, 0.99, 200),                                # every draw stable
+    (np.r_[np.full(150, -0.1), np.full(50, np.nan)], 1.0, 0.98, 150),     # a quarter without a steady state
+])
+def test_monte_carlo_gives_an_exact_interval_and_its_valid_draws(result, monkeypatch, draws, p, lo_below, n_valid):
+    """--mc with every draw stable printed "1 ± 0 (N = 200)": a binomial standard error of 0,
+    as if 200 draws proved P = 1, and N the draws asked for, not those evaluated (a draw
+    without a steady state is left out). Now the exact (Clopper-Pearson) 95 % interval over the
+    valid draws: 200 stable of 200 give 0.9817 ... 1 (1 - 0.025^(1/200)), and the report says
+    how many draws were valid."""
+    import copy
+
+    from modelgen.report.html import render
+    from modelgen.runtime.executor import Executor
+    from modelgen.runtime.progress import Stages
+
+    assert draws.size <= study.MC_CHUNK      # one task
+    monkeypatch.setattr(study, "mc_chunk", lambda task: draws)
+    ms = copy.copy(result.models["m_coulomb"])
+    mc = study._monte_carlo(ms, study.StudyOptions(mc=draws.size, seed=1), Executor(), 0, Stages(quiet=True), None)
+    assert mc["p_stable"] == p and mc["n_valid"] == n_valid
+    assert mc["lo"] == pytest.approx(0.025 ** (1 / n_valid), rel=1e-12) and mc["lo"] < lo_below and mc["hi"] == 1.0
+    summary = copy.deepcopy(result.summary)
+    summary["results"]["m_coulomb"]["monte_carlo"] = mc
+    text = _text(render(summary, [], {}, {n: n for n in summary["results"]}))
+    row = text[text.index("Monte Carlo P(stable)"):][:200]
+    valid = f"{n_valid} draws" if n_valid == draws.size else f"{n_valid} valid of {draws.size} draws"
+    assert f"1 (95 % {mc['lo']:.3g} … 1; {valid})" in row and "± 0" not in row
+
+
+def test_applications_csv_names_what_each_application_borrowed_also_without_draws(monkeypatch):
+    """With --identification-draws 0 the ``borrowed`` column (written beside P(stable | data))
+    was missing from applications.csv while ``pooling.n_borrowing`` counted the borrowing
+    applications (5 of 20 on a 20-application procedure): which applications took which
+    parameters from the population was left to the reason text. The column is there whenever
+    the population was fitted."""
+    from modelgen.runtime.progress import Stages
+    from modelgen.uq import addons
+
+    monkeypatch.setattr(addons, "_frozen_limits", lambda studies: {})
+    monkeypatch.setattr(addons, "_decomposition", lambda *args: None)
+    ms = _model_study("m_ostermeyer", "Ostermeyer", 2, seed=1)
+    ms.summary["pooling"] = {"available": True, "n_borrowing": 1}
+    ms.records[5].status, ms.records[5].borrowed = "non-identifiable", ("alpha", "beta")
+    addons.run_addons({"m_ostermeyer": ms}, {}, study.StudyOptions(identification_draws=0, extremes_check=False,
+                                                                   sweeps=False), Stages(quiet=True))
+    assert "p_stable_given_data" not in ms.columns
+    assert list(ms.columns["borrowed"]) == [""] * 5 + ["alpha,beta"] + [""] * 54
+    summary = {"results": {"m_ostermeyer": ms.summary}}
+    header, rows = write.application_rows(study.StudyResult(summary, {"m_ostermeyer": ms}, np.zeros(60), {},
+                                                            np.arange(1, 61), {}))
+    assert "borrowed" in header and [r["borrowed"] for r in rows if r["borrowed"]] == ["alpha,beta"]
+
+
+def test_the_reading_table_counts_the_applications_whose_samples_it_sums(result):
+    """The reader's totals are those of the applications it passed (a failed application is
+    not analysed), but the row "analysed" gave the count of every application: "7767 |
+    20" on a file of 20 applications of which the reader failed 4 (data info: "7,767 analysed
+    in 16 ok applications"). And its NaN/inf values (per signal) stood under the bridged
+    samples as "of which", 1202 of 499."""
+    import copy
+
+    from modelgen.report.html import render
+
+    summary = copy.deepcopy(result.summary)
+    summary["data"]["info"].update(n_applications=60, n_ok=56)
+    text = _text(render(summary, [], {}, {n: n for n in summary["results"]}))
+    text = re.sub(r"\s+", " ", text.replace("\xa0", " ")).replace(" )", ")")
+    assert ("analysed (the 56 applications the reader passed; the 4 it failed are not analysed, their own counts "
+            "are in applications.csv) 300000 56") in text
+    assert "of which NaN/inf" not in text and "NaN/inf values in them (per signal: one sample can miss several) 80" \
+        in text
+    summary["data"]["info"]["n_ok"] = 60
+    text = _text(render(summary, [], {}, {n: n for n in summary["results"]}))
+    assert "analysed 300000 60" in text
+
+
+@pytest.mark.parametrize("k, n", [(3970, 4000), (637, 2000), (1, 8), (461, 461), (0, 461), (147, 461)])
+def test_the_headlines_two_shares_add_up_to_100(result, k, n):
+    """The headline printed P(stable) and its complement each rounded on its own: 3970 stable
+    applications of 4000 read "99.2 % ... give a stable brake model (0.7 % a self-excited
+    ...)" (700 of the possible counts of 400 to 4000 applications did so)."""
+    import copy
+
+    summaries = copy.deepcopy(result.summary["results"])
+    summaries["m_ostermeyer"]["p_stable"]["nominal"] = k / n
+    text = study._headline(summaries)
+    stable, unstable = re.search(r"([\d.]+) % of the procedure's .*?\(([\d.]+) % a self-excited", text).groups()
+    assert stable == f"{100 * k / n:.1f}" and float(stable) + float(unstable) == pytest.approx(100.0, abs=1e-9)
+
+
+def _sweeps(n: int, lost: int) -> dict:
+    """The two sweep entries of a model of ``n`` applications, ``lost`` of them without a
+    steady state at the last reference value and the largest time-scale factor."""
+    k = 5
+    ref = {"available": True, "quantity": "abs(r)", "q_ref": [100.0 * (i + 1) for i in range(k)],
+           "p_stable": [0.3, 0.31, 0.32, 0.33, 0.5], "n_valid": [n] * (k - 1) + [n - lost], "q_median": 300.0,
+           "choices": {c: {"p_stable": 0.32, "n_valid": n} for c in ("median", "per-application", "model")}}
+    ts = {"available": True, "exponents": {"alpha": -1.0}, "frozen_limit": None, "frozen_limit_reason": "none",
+          "largest_departure": {"pp": 1.0, "factor": 10.0}, "factors": [0.1, 1.0, 10.0],
+          "p_stable": [0.32, 0.32, 0.5], "max_real": {"median": [0.01, 0.01, 0.02]}, "n_valid": [n, n, n - lost]}
+    return {"reference_sensitivity": ref, "time_scale_sweep": ts}
+
+
+@pytest.mark.parametrize("lost", [0, 7])
+def test_the_sweeps_say_where_applications_have_no_steady_state(result, lost):
+    """A sweep point where some applications have no valid steady state gave P(stable) over
+    the others, with nothing in the report to say the share was of fewer applications
+    (summary.json's n_valid alone counted them)."""
+    import copy
+
+    from modelgen.report.html import render
+
+    summary = copy.deepcopy(result.summary)
+    r = summary["results"]["m_ostermeyer"]
+    r.update(_sweeps(r["n_applications"], lost))
+    text = re.sub(r"\s+", " ", _text(render(summary, [], {}, {n: n for n in summary["results"]})))
+    n = r["n_applications"]
+    note = f"at some, only {n - lost} of the {n} are evaluated, and P(stable) there is the share of those"
+    row = f"applications evaluated (of {n}; P(stable) is the share of these) {n} {n} {n - lost}"
+    assert (note in text and row in text) if lost else (note not in text and "applications evaluated" not in text)
+
+
+def test_the_extremes_check_sentence_gives_the_tolerance_it_used(result):
+    """The report said "no extreme moved beyond 1e-7 relative" where the check counts a move
+    only above 1e-4 (1 + |max Re|) (``moved_tolerance``; gains below it are the optimiser's
+    last digits): a threshold a thousand times smaller than the one applied."""
+    import copy
+
+    from modelgen.report.html import render
+
+    summary = copy.deepcopy(result.summary)
+    alphas = summary["results"]["m_ostermeyer"]["fuzzy"]["alpha"]
+    summary["results"]["m_ostermeyer"]["fuzzy"]["extremes_check"] = {
+        "run": True, "alpha": alphas, "moved": [0] * len(alphas), "moved_tolerance": 1e-4,
+        "largest_gain": [2.5e-6] + [0.0] * (len(alphas) - 1), "verdicts_changed": [0] * len(alphas),
+        "any_verdict_changed": False, "lower": [0.1] * len(alphas), "upper": [0.2] * len(alphas), "evaluations": 99}
+    text = re.sub(r"\s+", " ", _text(render(summary, [], {}, {n: n for n in summary["results"]})))
+    assert "1e-7" not in text
+    assert ("no extreme moved by more than 0.0001 × (1 + |max Re|) 1/s (largest relative gain 2.5e-06): the grid "
+            "held them") in text

@@ -125,21 +125,56 @@ class StagedFolder:
         text = self.text = os.fspath(target)
         if not text.strip():
             raise UserError(f"{option}: empty folder name")
-        self.target = Path(text).expanduser().resolve()
+        try:
+            self.target = Path(text).expanduser().resolve()
+        except (RuntimeError, OSError):   # RuntimeError up to Python 3.12, OSError (ELOOP) after
+            raise UserError(f"{option}: {text!r} cannot be an output folder: it is a loop of symbolic links "
+                            "(it names no folder)") from None
         if self.target.parent == self.target:
             raise UserError(f"{option}: {text!r} cannot be an output folder (it is the file system root)")
+        if self.target == _current_folder():
+            raise UserError(f"{option}: {text!r} is the current folder: the output folder is replaced as a whole at "
+                            "the end, which would leave this shell (and every program working in it) in a deleted "
+                            f"folder; give a folder inside it ({option} study) or run from its parent")
         self.parent = self.target.parent
         self._check_parent(text)
+        tag = f".{self.target.name}.staging-{_host()}-{os.getpid()}-"
+        self._check_name_length(tag)
         recover_stale(self.target)
         self._check_target(text)
         check_inputs_outside(self.target, inputs, option, text)
-        tag = f".{self.target.name}.staging-{_host()}-{os.getpid()}-"
         try:
             self.path = Path(tempfile.mkdtemp(prefix=tag, dir=self.parent))
-            os.chmod(self.path, 0o777 & ~_umask())   # the folder's mode as a plain mkdir would give it
+            self.mode = self._mode()
+            os.chmod(self.path, self.mode | stat.S_IRWXU)   # its own files are written and listed first
         except OSError as exc:
             raise UserError(f"{option}: cannot write beside {text!r} ({exc.strerror}); the output folder's "
                             "parent must be writable") from None
+
+    def _check_name_length(self, tag: str) -> None:
+        """The staging folder's name (``tag`` and 8 random characters) must fit the file
+        system beside the target: a name over its limit ended in a traceback (File name too
+        long) from the first look at the target."""
+        try:
+            limit = os.pathconf(self.parent, "PC_NAME_MAX")
+        except (OSError, ValueError, AttributeError):
+            limit = 255
+        need = len(tag.encode("utf-8", "surrogateescape")) + 8
+        if need > limit:
+            raise UserError(f"{self.option}: the folder name {self.target.name[:40]!r}... is too long: the staging "
+                            f"folder beside it needs {need} bytes, the file system takes {limit}; give a shorter name")
+
+    def _mode(self) -> int:
+        """The staging folder's mode: that of the folder it replaces (a folder made private,
+        0700, or shared with its group, 2770, stays so: it came back 0755, readable by all),
+        with its group where this process may give it; else what a plain mkdir gives."""
+        if not self.target.is_dir():
+            return 0o777 & ~_umask()
+        info = self.target.stat()
+        with contextlib.suppress(OSError):
+            if info.st_gid != self.path.stat().st_gid:
+                os.chown(self.path, -1, info.st_gid)
+        return stat.S_IMODE(info.st_mode)
 
     def _check_parent(self, text: str) -> None:
         try:
@@ -168,6 +203,7 @@ class StagedFolder:
         """Write the provenance marker, then put the staged folder in place of the target (one
         rename or an atomic exchange)."""
         write_text(self.path / MARKER, marker_text(self.path, self.command))
+        os.chmod(self.path, self.mode)
         if self.target.is_dir() and not self.target.is_symlink():
             try:  # a file saved into the folder while the command ran is not lost either
                 check_replaceable(self.target, self.command, self.option, self.text)
@@ -190,6 +226,13 @@ class StagedFolder:
             self.commit()
         else:
             self.discard()
+
+
+def _current_folder() -> Path | None:
+    try:
+        return Path.cwd().resolve()
+    except (OSError, RuntimeError):   # the current folder was deleted
+        return None
 
 
 def _free_name(target: Path) -> Path:
@@ -277,6 +320,43 @@ def _replace_folder(staged: Path, target: Path) -> None:
     os.rename(target, aside)  # a kill from here to the next line is undone by recover_stale
     os.rename(staged, target)
     shutil.rmtree(aside, ignore_errors=True)
+
+
+# --------------------------------------------------------------------------- the environment fails
+
+#: errors of the machine, not of the input or of modelgen: a full disk or quota, a file too
+#: large, a file system that turned read-only, permissions changed while the command ran
+ENVIRONMENT_ERRNOS = frozenset(getattr(errno, name) for name in (
+    "ENOSPC", "EDQUOT", "EFBIG", "EROFS", "EACCES", "EPERM", "EIO", "EMFILE", "ENFILE") if hasattr(errno, name))
+
+#: of those, the ones only a write meets
+_FULL_ERRNOS = frozenset(getattr(errno, name) for name in ("ENOSPC", "EDQUOT", "EFBIG", "EROFS")
+                         if hasattr(errno, name))
+
+_STAGED_PART = re.compile(r"^\.(?P<name>.+)\.(?:staging|old)-[A-Za-z0-9_]+-\d+-[^/]*$")
+_TEMP_PART = re.compile(r"^\.(?P<name>.+)\.(?:tmp-[A-Za-z0-9_]+-\d+-[0-9a-f]+|[A-Za-z0-9_]+\.tmp)$")
+
+
+def public_path(path: str | os.PathLike) -> str:
+    """``path`` as the user named it: a staging folder or temporary file of this module
+    (``.<name>.staging-...``, ``.<name>.tmp-...``) shown as the ``<name>`` it stands for."""
+    parts = []
+    for part in Path(path).parts:
+        match = _STAGED_PART.match(part) or _TEMP_PART.match(part)
+        parts.append(match["name"] if match else part)
+    return str(Path(*parts)) if parts else os.fspath(path)
+
+
+def environment_failure(exc: OSError) -> str | None:
+    """The one line for an :class:`OSError` of the machine (:data:`ENVIRONMENT_ERRNOS`), or
+    None for any other error. Every output goes through this module, so what was being
+    replaced is as it was."""
+    if exc.errno not in ENVIRONMENT_ERRNOS:
+        return None
+    where = f" {public_path(exc.filename)!r}" if exc.filename else ""
+    verb = "cannot write" if exc.errno in _FULL_ERRNOS else "cannot use"   # a permission may be a read's
+    return (f"{verb}{where}: {exc.strerror or os.strerror(exc.errno)}; outputs are replaced only when "
+            "complete, so the earlier ones are as they were")
 
 
 # --------------------------------------------------------------------------- streamed files
@@ -400,11 +480,20 @@ class _Staged:
 def check_target(path: str | os.PathLike) -> None:
     """Refuse, before any work, a path that cannot become a regular file by :func:`replacing`.
 
-    Raises :class:`~modelgen.errors.UserError` naming the path: a directory, a device,
-    FIFO or socket (``/dev/null``), or a folder where no file can be created (read-only,
-    ``/proc``, no permission). Missing parent folders are created.
+    Raises :class:`~modelgen.errors.UserError` naming the path: a symbolic link (also one
+    that points nowhere: replacing it would delete the link, writing through it would change
+    the file it names), a directory, a device, FIFO or socket (``/dev/null``), or a folder
+    where no file can be created (read-only, ``/proc``, no permission). Missing parent
+    folders are created.
     """
     path = Path(path)
+    if path.is_symlink():
+        try:
+            pointed = f"to {os.readlink(path)!r}"
+        except OSError:
+            pointed = "unreadable"
+        raise UserError(f"is a symbolic link ({pointed}); modelgen neither writes through a link nor replaces it "
+                        "(it is yours): give the file's own path or a new file name", source=str(path))
     if path.is_dir():
         raise UserError("is a directory, not a file name", source=str(path))
     if path.exists() and not path.is_file():

@@ -32,6 +32,7 @@ import numpy as np
 from . import adequacy, bootstrap, cdf, fuzzy, longrun, sampling
 from ..runtime.executor import Executor, chunks
 from ..runtime.progress import Stages
+from ..runtime.wording import count
 from ..fe.model import FEModel, is_matrix_model
 from .addons import run_addons
 from ..workspace import Workspace
@@ -615,8 +616,11 @@ def _monte_carlo(ms: ModelStudy, opts: StudyOptions, executor: Executor, model_i
     v = np.concatenate(parts) if parts else np.empty(0)
     x = cdf.finite(v)
     p = cdf.p_stable(x)
+    level = ms.summary.get("sampling", {}).get("level", 0.95)   # the level of the sampling interval
+    lo, hi = sampling.binomial_interval(p, float(x.size), level)
     return {"n": int(opts.mc), "n_valid": int(x.size), "p_stable": p,
             "std_error": math.sqrt(p * (1 - p) / x.size) if x.size else float("nan"),
+            "lo": lo, "hi": hi, "level": level,   # exact (Clopper-Pearson): not 0 wide where all agree
             "max_real": cdf.moments(x),
             "distribution": "joint normal of the parameters in model units (log where all positive)",
             "log_parameters": [k for k, m in zip(ms.parameter_names, log_mask) if m]}
@@ -655,10 +659,8 @@ def _comparison(summaries: dict, decomposition: dict | None = None) -> dict | No
     ci = b["sampling"]
     ratio = wa / wb if wb > 0 else float("inf")
     sentence = (
-        f"Replacing the {a['label']} law by the {b['label']} law narrows the model-error interval of "
-        f"P(stable) from {100 * wa:.1f} to {100 * wb:.2f} percentage points"
-        + (f" (a factor {ratio:.1f})" if math.isfinite(ratio) else "")
-        + f"; at the model's one operating point the nominal value moves from {100 * a['p_stable']['nominal']:.1f} % "
+        f"Replacing the {a['label']} law by the {b['label']} law {_band_change(wa, wb, ratio)}; at the model's "
+        f"one operating point the nominal value moves from {100 * a['p_stable']['nominal']:.1f} % "
         f"to {100 * b['p_stable']['nominal']:.1f} %."
     )
     parts = _decomposition_sentence(decomposition, a["label"], b["label"])
@@ -677,6 +679,20 @@ def _comparison(summaries: dict, decomposition: dict | None = None) -> dict | No
     return out
 
 
+def _band_change(wa: float, wb: float, ratio: float) -> str:
+    """How the model-error interval's width changes from ``wa`` to ``wb`` (probabilities), in
+    words and in percentage points written as every card of the report writes a width (one
+    decimal): "narrows ... from 75.5 to 10.4 percentage points (a factor 7.3)", "widens ...",
+    or "leaves ... at" when the two agree to that decimal."""
+    a, b = f"{100 * wa:.1f}", f"{100 * wb:.1f}"
+    if a == b:
+        return f"leaves the model-error interval of P(stable) at {a} percentage points"
+    verb = "narrows" if wb < wa else "widens"
+    factor = ratio if wb < wa else (wb / wa if wa > 0 else float("inf"))
+    return (f"{verb} the model-error interval of P(stable) from {a} to {b} percentage points"
+            + (f" (a factor {factor:.1f})" if math.isfinite(factor) else ""))
+
+
 def _decomposition_sentence(decomposition: dict | None, plain_label: str, rich_label: str) -> str:
     from .decomposition import sentence
 
@@ -693,11 +709,12 @@ def _headline(summaries: dict, decomposition: dict | None = None) -> str:
                        if s.get("adequacy", {}).get("sentence"))
     if not p.get("determined", True):
         return warning or (f"With the {r['label']} friction law P(stable) is not determined "
-                           f"({r['n_applications']} usable applications).")
-    text = (f"With the {r['label']} friction law, {100 * p['nominal']:.1f} % of the procedure's "
+                           f"({count(r['n_applications'], 'usable application')}).")
+    stable = f"{100 * p['nominal']:.1f}"
+    text = (f"With the {r['label']} friction law, {stable} % of the procedure's "
             f"{r['n_applications']} usable applications give a stable brake model "
-            f"({100 * (1 - p['nominal']):.1f} % a self-excited, potentially squealing one) at the model's one "
-            f"operating point.")
+            f"({100 - float(stable):.1f} % a self-excited, potentially squealing one) at the model's one "
+            f"operating point.")   # the two shares as printed add up to 100.0
     if decomposition and decomposition.get("available"):
         d = decomposition
         plain = summaries.get(d["models"][0], {}).get("label", d["models"][0])
