@@ -126,9 +126,19 @@ def test_a_p_stable_from_a_minority_is_printed_nowhere_in_the_report(tmp_path):
     text = re.sub(r"<[^>]+>", " ", re.sub(r"<(script|style)[^>]*>.*?</\1>|<img[^>]*>", "", html, flags=re.S))
     minority = f"{p['nominal']:.3g}".rstrip("0").rstrip(".")
     cells = re.findall(r"<td[^>]*>([^<]*)</td>", html)
-    alphas = [f"{a:.3g}" for a in summary["results"]["hoffmann_ostermeyer"]["fuzzy"]["alpha"]]
-    assert cells.count(minority) == alphas.count(minority)   # an alpha level's label, not a P(stable)
-    assert f"{100 * p['nominal']:.1f} %" not in text
+    alphas = {f"{a:.3g}" for a in summary["results"]["hoffmann_ostermeyer"]["fuzzy"]["alpha"]}
+    # every row of a P(stable) (its label names it) and every alpha-cut row (its label is an
+    # alpha level): no value cell holds the minority's P(stable); counts and ids elsewhere may
+    rows = [[re.sub(r"<[^>]+>", "", c).strip() for c in re.findall(r"<t[dh][^>]*>(.*?)</t[dh]>", r, flags=re.S)]
+            for r in re.findall(r"<tr[^>]*>(.*?)</tr>", html, flags=re.S)]
+    judged = [r for r in rows if r and ("P(stable" in r[0] or r[0] in alphas)]
+    assert len(judged) >= 9 and not [r for r in judged if minority in r[1:]]
+    # nor as a percentage in a sentence or row about stability (other shares, e.g. of the
+    # identification's linearised sd agreeing with the sampled one, may read 100.0 %)
+    percent = f"{100 * p['nominal']:.1f} %"
+    about = [t for t in re.split(r"(?<=[.!?])\s|\s{3,}", text) if "stable" in t]   # sentences, cells
+    assert about and not [t for t in about if percent in t]
+    assert not [r for r in rows if r and "stable" in r[0] and any(percent in c for c in r[1:])]
     assert cells.count("not determined") >= 9
     assert "no operating-point or time-scale sweep: its P(stable) is not determined" in text
     assert not (out / "time_scale_hoffmann_ostermeyer.png").exists()
