@@ -83,3 +83,41 @@ def test_a_garbled_or_foreign_facts_entry_is_built_again():
         assert facts.name == spec.law.name and facts.parameter_names == tuple(spec.law.parameters)
         with path.open("rb") as handle:
             assert pickle.load(handle).parameter_names == facts.parameter_names
+
+
+def test_the_functions_namespace_is_lambdifys_without_importing_numpys_submodules():
+    """The namespace the facts' functions and the law units run in binds every name that
+    ``from numpy import *; from numpy.linalg import *`` binds to the same object, less numpy's
+    submodules: that star import imports numpy.f2py, numpy.testing, numpy.char, ... (117
+    modules, 62 ms of CPU in a fit worker, which imports no scipy); a fresh process that evaluates a law's
+    facts and loads its unit (both cached here first) imports none of them."""
+    import subprocess
+    import sys
+
+    from modelgen.lawsim import facts as facts_module
+    from modelgen.lawsim.unit import law_unit
+    from modelgen.paths import models_dir
+
+    star: dict = {}
+    exec("import numpy\nfrom numpy import *\nfrom numpy.linalg import *\nfrom functools import reduce\n", star)
+    ours = facts_module._namespace()
+    submodules = set(getattr(np, "__numpy_submodules__", ()))
+    assert {k for k in star if k not in ours} <= submodules | {"__builtins__"}
+    assert all(ours[k] is v for k, v in star.items() if k in ours and k != "__builtins__")
+    assert ours["I"] == 1j and facts_module._namespace() is not ours      # a copy for each function
+    law = models_dir() / "ostermeyer.toml"
+    law_unit(law)
+    assert load_model("hoffmann_ostermeyer").facts.functions["coefficient"] is not None   # cached here first
+    code = ("import sys\nimport numpy as np\nfrom modelgen.lawsim.unit import law_unit\n"
+            "from modelgen.model import load_model\n"
+            f"unit = law_unit({str(law)!r})\n"
+            "facts = load_model('hoffmann_ostermeyer').facts\n"
+            "p = [np.float64(facts.defaults[n]) for n in facts.parameter_names]\n"
+            "mu = facts.functions['coefficient'](*p, *([np.float64(1.0)] * (len(facts.input_names)"
+            " + len(facts.state_names))))\n"
+            "rates = unit.rates([np.ones(3)] * len(unit.states), [np.ones(3)] * len(unit.inputs), p)\n"
+            "print(sorted(m for m in ('numpy.f2py', 'numpy.testing', 'numpy.char', 'numpy.rec')\n"
+            "             if m in sys.modules))\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split("\n")[-2] == "[]"

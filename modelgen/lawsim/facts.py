@@ -22,10 +22,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-#: the namespace of ``sympy.lambdify(..., modules="numpy")`` (that of the law units, :mod:`.unit`)
-#: (``functools.reduce``: lambdify prints ``Max``/``Min`` of a law as ``reduce(maximum, [...])``)
-_PRELUDE = ("import numpy\nfrom numpy import *  # noqa: F403\nfrom numpy.linalg import *  # noqa: F403\nI = 1j\n"
-            "from functools import reduce\n")
+#: the namespace of ``sympy.lambdify(..., modules="numpy")``: that of the law units (:mod:`.unit`,
+#: numpy's submodules left out), with ``functools.reduce`` (lambdify prints ``Max``/``Min`` of a
+#: law as ``reduce(maximum, [...])``); made once per process, a copy for each function
+_NAMESPACE: dict | None = None
 #: bump when what :func:`build` stores changes (part of the facts' cache key)
 FACTS_VERSION = 1
 
@@ -49,8 +49,7 @@ class SourceFunction:
 
     def __call__(self, *args):
         if self._fn is None:
-            namespace: dict = {}
-            exec(_PRELUDE, namespace)        # noqa: S102 - a fixed prelude of this module
+            namespace = _namespace()
             exec(self.source, namespace)     # noqa: S102 - lambdify's output, no text of a model file
             self._fn = namespace["_lambdifygenerated"]
         return self._fn(*args)
@@ -63,12 +62,23 @@ class SourceFunction:
 
         from .unit import _global_names
 
-        namespace: dict = {}
-        exec(_PRELUDE, namespace)            # noqa: S102
+        namespace = _namespace()
         for ref in _global_names(fn.__code__):
             if ref in fn.__globals__ and namespace.get(ref, None) is not fn.__globals__[ref]:
                 return fn
         return cls(inspect.getsource(fn))
+
+
+def _namespace() -> dict:
+    """A new copy of the namespace the functions run in (:data:`_NAMESPACE`)."""
+    global _NAMESPACE
+    if _NAMESPACE is None:
+        from .unit import _PRELUDE
+
+        namespace: dict = {}
+        exec(_PRELUDE + "from functools import reduce\n", namespace)   # noqa: S102 - fixed text of .unit
+        _NAMESPACE = namespace
+    return dict(_NAMESPACE)
 
 
 @dataclass(eq=False)

@@ -29,8 +29,15 @@ from ..runtime.modules import UnusableModule, import_generated
 #: generator source files (relative to the package) whose text is part of every unit's key
 _GENERATOR_SOURCES = ("lawsim/unit.py", "symbolic/derive.py", "symbolic/expressions.py", "symbolic/spec.py")
 _PACKAGE = Path(__file__).resolve().parent.parent
-#: the namespace the generated functions run in (that of ``sympy.lambdify(modules="numpy")``)
-_PRELUDE = "import numpy\nfrom numpy import *  # noqa: F403\nfrom numpy.linalg import *  # noqa: F403\nI = 1j\n"
+#: the namespace the generated functions run in: that of ``sympy.lambdify(modules="numpy")``
+#: (``import numpy; from numpy import *; from numpy.linalg import *``, the same objects) less
+#: the names of numpy's submodules (``numpy.__numpy_submodules__``), which the star import
+#: imports: numpy.f2py, numpy.testing, numpy.char, ... (117 modules, 62 ms of CPU against 8 ms in
+#: a fresh fit worker, benchmarks/bench_worker_start.py; lambdify's code names them ``numpy.<module>``)
+_PRELUDE = ("import numpy\n"
+            "globals().update((_name, getattr(numpy, _name)) for _name in numpy.__all__\n"
+            "                 if _name not in getattr(numpy, '__numpy_submodules__', ()))\n"
+            "from numpy.linalg import *  # noqa: F403\nI = 1j\n")
 #: the functions of a unit's module, in order
 _FUNCTIONS = ("coefficient", "rates", "jacobian", "both", "b")
 #: the scalar functions (of float lists ``x, u, p``) for the stiff integration, and their namespaces
