@@ -6,6 +6,7 @@ import subprocess
 import sys
 import textwrap
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -180,3 +181,41 @@ def test_a_workspace_starts_its_libraries_in_the_background_and_each_is_compiled
     ref = modelgen.load_model("hoffmann_ostermeyer").evaluator("numpy")
     params = {"alpha": np.linspace(0.08, 0.12, 5)}
     assert np.allclose(evs[1].max_real(params), ref.max_real(params), rtol=1e-10, atol=1e-12)
+
+
+def test_the_eigen_kernel_libraries_link_the_one_compiled_object_of_the_kernel(tmp_path, monkeypatch):
+    """The stand-alone eigen kernel (``build.kernel``) and the FE reduced model's own copy
+    (``mg_eig_fe``) are linked from the cached object file of ``csrc/mg_eig.c`` that the
+    model libraries link: the kernel is compiled once in a fresh cache (it was compiled
+    three times, 1.8-2.7 s each), each library is a link of that object, and both give the
+    eigenvalues LAPACK gives."""
+    from modelgen.fe import reduce
+
+    if shutil.which(build.compiler()[0]) is None:
+        pytest.skip("no C compiler on this machine")
+    monkeypatch.setenv("MODELGEN_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(reduce, "_KERNEL", [])
+    calls = []
+    real = build._compile
+
+    def counted(sources, include, flags, target, *args, **kwargs):
+        calls.append((target.name, sorted(Path(s).name for s in sources)))
+        return real(sources, include, flags, target, *args, **kwargs)
+
+    monkeypatch.setattr(build, "_compile", counted)
+    build.kernel.cache_clear()
+    try:
+        lib = build.kernel()
+        fe = reduce._small_kernel()
+        compiled = [c for c in calls if "mg_eig.c" in c[1]]
+        assert len(compiled) == 1 and compiled[0][0].startswith("mg_eig-") and compiled[0][0].endswith(".o")
+        linked = sorted(name.split("-")[0] for name, sources in calls if sources == [compiled[0][0]])
+        assert linked == ["mg_eig", "mg_eig_fe"] and len(calls) == 3
+        a = np.random.default_rng(5).normal(size=(7, 6, 6))
+        ref = np.sort_complex(np.linalg.eigvals(a))
+        for fn in (lib.mg_eigvals_batch, fe):
+            wr, wi = np.empty((7, 6)), np.empty((7, 6))
+            fn(7, 6, np.ascontiguousarray(a).ctypes.data, wr.ctypes.data, wi.ctypes.data)
+            assert np.allclose(np.sort_complex(wr + 1j * wi), ref, rtol=1e-10, atol=1e-10)
+    finally:
+        build.kernel.cache_clear()

@@ -270,17 +270,27 @@ def declare(lib: ctypes.CDLL, name: str, argtypes: list, restype=None):
 
 @functools.lru_cache(maxsize=1)
 def kernel() -> ctypes.CDLL:
-    """The stand-alone eigen kernel (``csrc/mg_eig.c``) with its batch entry points declared."""
+    """The stand-alone eigen kernel (``csrc/mg_eig.c``) with its batch entry points declared:
+    linked from the cached object file every model library links (as :func:`kernel_library`)."""
     csrc = paths.csrc_dir()
     symbols = {"mg_eigvals_batch": [_LONG, _INT, _VOID, _VOID, _VOID], "mg_max_real_batch": [_LONG, _INT, _VOID, _VOID],
                "mg_max_real2_batch": [_LONG, _INT, _VOID, _VOID],
                "mg_max_real4_batch": [_LONG, _INT, _VOID, _VOID], "mg_max_real8_batch": [_LONG, _INT, _VOID, _VOID],
                "mg_hurwitz_batch": [_LONG, _INT, _VOID, _VOID],
                "mg_poly_roots_batch": [_LONG, _INT, _VOID, _VOID, _VOID], "mg_set_threads": [_INT]}
-    _, lib, _ = load_checked("mg_eig", [csrc / "mg_eig.c"], [csrc], symbols)
+    _, lib, _ = load_checked("mg_eig", [], [csrc], symbols, shared=[csrc / "mg_eig.c"])
     declare(lib, "mg_get_threads", [], _INT)
     declare(lib, "mg_lanes", [], _INT)
     return lib
+
+
+def kernel_library(name: str) -> Path:
+    """A library of its own (its own OpenMP thread setting) of the eigen kernel alone, linked
+    from the cached object file of ``csrc/mg_eig.c`` that every model library links: the
+    same translation unit with the same flags, so the same machine code, and the kernel is
+    compiled once per cache, not once more for each such library (1.8-2.7 s each)."""
+    csrc = paths.csrc_dir()
+    return build(name, [], [csrc], shared=[csrc / "mg_eig.c"])
 
 
 def prefetch_kernels() -> None:

@@ -676,12 +676,11 @@ def _small_kernel():
     if not _KERNEL:
         import ctypes
 
-        from .. import paths
         from ..codegen import build
         from ..errors import BuildError
 
         try:
-            lib = build.load(build.build("mg_eig_fe", [paths.csrc_dir() / "mg_eig.c"], [paths.csrc_dir()]))
+            lib = build.load(build.kernel_library("mg_eig_fe"))
             fn = build.declare(lib, "mg_eigvals_batch", [ctypes.c_long, ctypes.c_int, ctypes.c_void_p,
                                                          ctypes.c_void_p, ctypes.c_void_p])
         except BuildError:
