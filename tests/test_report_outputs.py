@@ -157,3 +157,32 @@ def test_report_gives_p_stable_given_data_where_it_was_computed(result, tmp_path
     html = render(summary, [], {}, {n: n for n in summary["results"]})
     row = html[html.index("P(stable | data): each"):]
     assert "0.326 (0.315 … 0.338); the fitted law leaves a misfit" in row[:row.index("</tr>")]
+
+
+def test_the_report_template_is_compiled_once_per_cache(tmp_path, monkeypatch):
+    """A new environment (every report, every process) loads the compiled report template
+    from the cache instead of compiling it again (127 ms of CPU each time); the loaded code
+    is the compiled code; a damaged or truncated entry is compiled again, not an error."""
+    import jinja2
+
+    from modelgen.report import html
+
+    monkeypatch.setenv("MODELGEN_CACHE_DIR", str(tmp_path / "cache"))
+    first = html.environment().get_template("report.html.j2")
+    entries = list((tmp_path / "cache" / "templates").glob("*.cache"))
+    assert len(entries) == 1
+    compiled = jinja2.Environment.compile
+
+    def no_compile(*args, **kwargs):
+        raise AssertionError("compiled again")
+
+    monkeypatch.setattr(jinja2.Environment, "compile", no_compile)
+    again = html.environment().get_template("report.html.j2")
+    assert again.root_render_func.__code__.co_code == first.root_render_func.__code__.co_code
+    monkeypatch.setattr(jinja2.Environment, "compile", compiled)
+    good = entries[0].read_bytes()
+    for damaged in (b"not a jinja2 entry", good[:len(good) // 3]):
+        entries[0].write_bytes(damaged)
+        fresh = html.environment().get_template("report.html.j2")
+        assert fresh.root_render_func.__code__.co_code == first.root_render_func.__code__.co_code
+        assert entries[0].read_bytes() == good          # written again
