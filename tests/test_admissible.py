@@ -261,24 +261,22 @@ def test_an_application_whose_fitted_law_is_itself_unstable_is_never_counted_as_
 FE_COULOMB = ROOT / "tests" / "data" / "fe_hoffmann" / "hoffmann_matrix_coulomb.toml"
 
 
-def test_a_negative_coefficient_given_to_cea_is_refused_in_one_line_naming_the_option():
-    import subprocess
-    import sys
+def test_a_negative_coefficient_given_to_cea_is_refused_in_one_line_naming_the_option(tmp_path, capsys):
+    # in this process (the exit status of the command line's process: test_warm_imports.py)
+    from modelgen.cli import main
 
-    def cea(*args):
-        return subprocess.run([sys.executable, "-m", "modelgen", "cea", str(FE_COULOMB), *args],
-                              capture_output=True, text=True, timeout=300)
-
-    result = cea("--set", "mu=-0.3")
-    assert result.returncode == 2, result.stderr
-    lines = [line for line in result.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and "--set mu=-0.3" in lines[0] and "mu = -0.3 < 0" in lines[0], result.stderr
-    assert not result.stdout
-    assert cea("--set", "mu=0.3", "--format", "json").returncode == 0
-    run = subprocess.run([sys.executable, "-m", "modelgen", "run", "--models", str(FE_COULOMB), "--set", "mu=-0.3",
-                          "--out", "never-written"], capture_output=True, text=True, timeout=300)
-    assert run.returncode == 2 and run.stderr.count("\n") == 1 and "--set mu=-0.3" in run.stderr, run.stderr
-    assert "mu = -0.3 < 0" in run.stderr
+    assert main(["cea", str(FE_COULOMB), "--set", "mu=-0.3"]) == 2
+    out, err = capsys.readouterr()
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "--set mu=-0.3" in lines[0] and "mu = -0.3 < 0" in lines[0], err
+    assert not out
+    assert main(["cea", str(FE_COULOMB), "--set", "mu=0.3", "--format", "json"]) == 0
+    capsys.readouterr()
+    never = tmp_path / "never-written"
+    assert main(["run", "--models", str(FE_COULOMB), "--set", "mu=-0.3", "--out", str(never)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--set mu=-0.3" in err and "mu = -0.3 < 0" in err, err
+    assert not never.exists()
 
 
 def test_a_matrix_model_never_evaluates_a_negative_coefficient_as_a_brake():

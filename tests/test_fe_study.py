@@ -145,19 +145,18 @@ def test_fe_options_need_a_matrix_model(tmp_path, capsys, args):
 
 
 @pytest.mark.parametrize("checks", [0, 2])
-def test_the_console_p_stable_line_says_when_the_reduced_models_error_is_not_measured(procedure, tmp_path, checks):
-    import subprocess
-    import sys
+def test_the_console_p_stable_line_says_when_the_reduced_models_error_is_not_measured(procedure, tmp_path, checks,
+                                                                                      capsys):
     from pathlib import Path
 
     model = Path(__file__).parent / "data" / "fe_hoffmann" / "hoffmann_matrix_coulomb.toml"
     out = tmp_path / "out"
-    run = subprocess.run([sys.executable, "-m", "modelgen", "run", "--data", str(procedure), "--models", str(model),
-                          "--fe-checks", str(checks), "--fe-map", "0", "--bootstrap", "50", "--no-sweeps",
-                          "--identification-draws", "0", "--no-extremes-check", "--out", str(out)],
-                         capture_output=True, text=True, timeout=600)
-    assert run.returncode == 0, run.stderr
-    line = next(x for x in run.stdout.splitlines() if x.startswith("hoffmann_matrix_coulomb: P(stable) = "))
+    code = main(["run", "--data", str(procedure), "--models", str(model), "--fe-checks", str(checks), "--fe-map", "0",
+                 "--bootstrap", "50", "--no-sweeps", "--identification-draws", "0", "--no-extremes-check",
+                 "--out", str(out)])
+    stdout, stderr = capsys.readouterr()
+    assert code == 0, stderr
+    line = next(x for x in stdout.splitlines() if x.startswith("hoffmann_matrix_coulomb: P(stable) = "))
     summary = json.loads((out / "summary.json").read_text())["results"]["hoffmann_matrix_coulomb"]["fe"]
     measured = bool(summary["reduced"]["check"]["points"])
     assert measured == bool(checks)
