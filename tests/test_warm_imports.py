@@ -175,11 +175,13 @@ def test_a_warm_data_and_identification_imports_no_sympy_anywhere(tmp_path):
     default models, their similarity map and fits, in the process and in a spawned worker)
     import no sympy, and the worker's fits import no scipy: the laws' facts
     (:class:`modelgen.lawsim.facts.LawFacts`) cached when the models were derived serve
-    them. The first process (a cold cache: it derives the models and generates the laws'
-    units) imports sympy; the second must not, and its worker's fits are the process's own."""
+    them. The first process warms the session's cache (deriving the models and generating the
+    laws' units where no test did so before it, which imports sympy); the second must import
+    none, and its worker's fits are the process's own. (A cache of its own made the first
+    process derive both shipped models again: 2.5 s of CPU against 1.1 s on the session's.)"""
     (tmp_path / "warm_probe.py").write_text(_WORKER_MODULE)
     path = str(tmp_path / "small.parquet")
-    env = dict(os.environ, MPLBACKEND="Agg", MODELGEN_CACHE_DIR=str(tmp_path / "cache"),
+    env = dict(os.environ, MPLBACKEND="Agg",
                PYTHONPATH=os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]))
     for code in (_WARM_UP, _PROBE):
         done = subprocess.run([sys.executable, "-c", code.format(path=path)], capture_output=True, text=True,
