@@ -15,6 +15,12 @@
   ``python -m modelgen`` process a test starts compiles the package from source, and every
   pytest-xdist worker of every session rewrites the asserts of every test module again
   (5-6 s of CPU per worker at collection, against 1-2 s reading the cached ones).
+* Under pytest-xdist each worker process (and every command it starts) lets BLAS and OpenMP
+  use its share of the CPUs, ``cpu_count // workers`` threads (at least 1), not every CPU:
+  two workers on two cores each ran OpenBLAS and the C kernels' OpenMP with two threads,
+  four busy threads on two cores (the FE tests: 23-25 s of CPU against 15-18 s with one
+  thread each, measured on test_fe_cover.py and test_fe_example.py). A setting given in the
+  environment is kept; ``-n 0`` keeps the libraries' defaults.
 """
 
 import math
@@ -26,6 +32,25 @@ from hypothesis import settings
 
 os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
 sys.dont_write_bytecode = False
+
+
+def _share_of_the_cpus() -> None:
+    """BLAS and OpenMP threads of an xdist worker: its share of the CPUs (module docstring).
+    Set before NumPy loads OpenBLAS and before a C kernel loads libgomp (both read these
+    variables once, when they load); a library loaded already is limited at run time."""
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "0") or 0)
+    if workers < 2:
+        return
+    share = str(max(1, (os.cpu_count() or 1) // workers))
+    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(name, share)
+    if "numpy" in sys.modules:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(int(os.environ["OPENBLAS_NUM_THREADS"]))
+
+
+_share_of_the_cpus()
 
 settings.register_profile("ci", derandomize=True, print_blob=True)
 if os.environ.get("CI"):
