@@ -186,13 +186,25 @@ def test_a_workspace_starts_its_libraries_in_the_background_and_each_is_compiled
 def test_the_eigen_kernel_libraries_link_the_one_compiled_object_of_the_kernel(tmp_path, monkeypatch):
     """The stand-alone eigen kernel (``build.kernel``) and the FE reduced model's own copy
     (``mg_eig_fe``) are linked from the cached object file of ``csrc/mg_eig.c`` that the
-    model libraries link: the kernel is compiled once in a fresh cache (it was compiled
-    three times, 1.8-2.7 s each), each library is a link of that object, and both give the
-    eigenvalues LAPACK gives."""
+    model libraries link (each compiled the kernel again before, 1.8-2.7 s each): in a
+    cache holding only that object (the session's, copied), neither compiles ``mg_eig.c``,
+    each is a link of the object, and both give the eigenvalues LAPACK gives."""
     from modelgen.fe import reduce
 
     if shutil.which(build.compiler()[0]) is None:
         pytest.skip("no C compiler on this machine")
+    csrc = paths.csrc_dir()
+    objects = []
+    for flags in (build.BASE_FLAGS + build.OPENMP_FLAGS, build.BASE_FLAGS):
+        try:
+            objects.append(build._object(csrc / "mg_eig.c", [csrc], flags))   # the session's (made once)
+            break
+        except BuildError:
+            continue
+    (tmp_path / "cache" / "lib").mkdir(parents=True)
+    for made in objects:
+        for path in (made, made.with_name(made.name + ".sha256")):
+            shutil.copy(path, tmp_path / "cache" / "lib" / path.name)
     monkeypatch.setenv("MODELGEN_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.setattr(reduce, "_KERNEL", [])
     calls = []
@@ -207,10 +219,9 @@ def test_the_eigen_kernel_libraries_link_the_one_compiled_object_of_the_kernel(t
     try:
         lib = build.kernel()
         fe = reduce._small_kernel()
-        compiled = [c for c in calls if "mg_eig.c" in c[1]]
-        assert len(compiled) == 1 and compiled[0][0].startswith("mg_eig-") and compiled[0][0].endswith(".o")
-        linked = sorted(name.split("-")[0] for name, sources in calls if sources == [compiled[0][0]])
-        assert linked == ["mg_eig", "mg_eig_fe"] and len(calls) == 3
+        assert not [c for c in calls if "mg_eig.c" in c[1]], calls
+        linked = sorted(name.split("-")[0] for name, sources in calls if sources == [objects[0].name])
+        assert linked == ["mg_eig", "mg_eig_fe"] and len(calls) == 2, calls
         a = np.random.default_rng(5).normal(size=(7, 6, 6))
         ref = np.sort_complex(np.linalg.eigvals(a))
         for fn in (lib.mg_eigvals_batch, fe):
