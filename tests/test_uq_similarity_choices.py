@@ -150,15 +150,22 @@ def test_choices_that_need_a_similarity_are_refused_before_any_work(tmp_path, ca
         operating.check_choice("typical")
 
 
-def test_extremes_objective_reproduces_the_grid_refits(tiny):
+@pytest.fixture(scope="module")
+def per_application(tiny):
+    """One study of the tiny procedure for the two tests below: each application at its own
+    operating point, the extremes check run, the sweeps with a brake frequency of 2500 Hz."""
+    from modelgen.uq.study import StudyOptions, run_study
+
+    return run_study(tiny, options=StudyOptions(n_boot=20, operating_point="per-application",
+                                                identification_draws=0, brake_frequency=2500.0))
+
+
+def test_extremes_objective_reproduces_the_grid_refits(per_application):
     """The check's objective (the records' refit data, batched in the driver, each
     application's own scale factor) gives the max Re the workers' grid refits gave."""
     from modelgen.uq import checks
-    from modelgen.uq.study import StudyOptions, run_study
 
-    result = run_study(tiny, options=StudyOptions(n_boot=20, operating_point="per-application",
-                                                  identification_draws=0, sweeps=False))
-    for ms in result.models.values():
+    for ms in per_application.models.values():
         objective, reason = checks.refit_objective(ms, ms.scale)
         assert objective is not None, reason
         # applications borrowing from the population have no band and no refit data; an
@@ -203,12 +210,8 @@ def test_decomposition_in_three_parts_with_intervals_and_smoothed_estimates():
     assert "similarity extrapolation" in words and "block-bootstrap intervals" in words
 
 
-def test_physical_time_scale_is_the_mode_frequency_over_the_brake_frequency(tiny):
-    from modelgen.uq.study import StudyOptions, run_study
-
-    result = run_study(tiny, options=StudyOptions(n_boot=20, identification_draws=0, extremes_check=False,
-                                                  brake_frequency=2500.0))
-    ms = result.models["hoffmann_ostermeyer"]
+def test_physical_time_scale_is_the_mode_frequency_over_the_brake_frequency(per_application):
+    ms = per_application.models["hoffmann_ostermeyer"]
     sweep = ms.summary["time_scale_sweep"]
     phys = sweep["physical_time_scale"]
     mode = sweep["frozen_limit"]["mode_frequency_hz"]
