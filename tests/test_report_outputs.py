@@ -353,3 +353,32 @@ def test_the_extremes_check_sentence_gives_the_tolerance_it_used(result):
     assert "1e-7" not in text
     assert ("no extreme moved by more than 0.0001 × (1 + |max Re|) 1/s (largest relative gain 2.5e-06): the grid "
             "held them") in text
+
+
+def test_the_report_template_is_compiled_once_per_cache(tmp_path, monkeypatch):
+    """A new environment (every report, every process) loads the compiled report template
+    from the cache instead of compiling it again (127 ms of CPU each time); the loaded code
+    is the compiled code; a damaged or truncated entry is compiled again, not an error."""
+    import jinja2
+
+    from modelgen.report import html
+
+    monkeypatch.setenv("MODELGEN_CACHE_DIR", str(tmp_path / "cache"))
+    first = html.environment().get_template("report.html.j2")
+    entries = list((tmp_path / "cache" / "templates").glob("*.cache"))
+    assert len(entries) == 1
+    compiled = jinja2.Environment.compile
+
+    def no_compile(*args, **kwargs):
+        raise AssertionError("compiled again")
+
+    monkeypatch.setattr(jinja2.Environment, "compile", no_compile)
+    again = html.environment().get_template("report.html.j2")
+    assert again.root_render_func.__code__.co_code == first.root_render_func.__code__.co_code
+    monkeypatch.setattr(jinja2.Environment, "compile", compiled)
+    good = entries[0].read_bytes()
+    for damaged in (b"not a jinja2 entry", good[:len(good) // 3]):
+        entries[0].write_bytes(damaged)
+        fresh = html.environment().get_template("report.html.j2")
+        assert fresh.root_render_func.__code__.co_code == first.root_render_func.__code__.co_code
+        assert entries[0].read_bytes() == good          # written again
