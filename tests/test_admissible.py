@@ -175,7 +175,8 @@ def test_on_the_laws_own_data_the_verdict_is_adequate(monkeypatch):
 def test_short_stops_whose_smoothing_is_biased_are_rejected_not_fitted_wrongly(monkeypatch):
     """10-s stops: the TV smoothing at its default weight leaves structure in raw - smoothed
     (lag-1 correlation 0.5-0.9), so every application is rejected with that reason. With the
-    check switched off the same fits come out ok; uncorrected they were 10-15 standard errors
+    check switched off the same fits come out ok (three of four: the fourth's correction does not
+    settle); uncorrected they were 10-15 standard errors
     from the truth, the correction for the smoothers' own bias (6-11 standard errors in every
     fit) leaves them within 1.6 (modelgen/identify/smoothing_bias.py)."""
     from modelgen.identify import equation_error
@@ -189,11 +190,14 @@ def test_short_stops_whose_smoothing_is_biased_are_rejected_not_fitted_wrongly(m
     monkeypatch.setattr(equation_error, "MAX_SMOOTHING_LAG1", 1.01)
     monkeypatch.setattr(equation_error, "MAX_EIV_BIAS", float("inf"))
     fits, _, truth = _own_data_records(10.0)
-    assert all(f.status == "ok" for f in fits)
+    # the correction's remaining error read as the whole tail of its iteration: one of the
+    # four (alpha 0.63 standard errors left, 0.45 by the first term alone) does not settle
+    ok = [(i, f) for i, f in enumerate(fits) if f.status == "ok"]
+    assert len(ok) == 3 and all("does not settle" in f.reason for f in fits if f.status != "ok")
     worst = [max(abs(f.params[k] - truth[k][i]) / (abs(f.params[k]) * f.diagnostics[f"rel_se_{k}"]) for k in f.params)
-             for i, f in enumerate(fits)]
+             for i, f in ok]
     assert max(worst) < 2.5, worst
-    assert all(max(abs(f.diagnostics[f"smoothing_bias_{k}"]) for k in f.params) > 5.0 for f in fits)
+    assert all(max(abs(f.diagnostics[f"smoothing_bias_{k}"]) for k in f.params) > 5.0 for _, f in ok)
 
 
 def _z(fit, truth, i, k):
