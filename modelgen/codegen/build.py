@@ -268,6 +268,17 @@ def declare(lib: ctypes.CDLL, name: str, argtypes: list, restype=None):
     return fn
 
 
+def project_kernels(name: str, symbols: dict[str, list]) -> dict:
+    """The functions ``symbols`` (name -> argtypes) of the project's own C source
+    ``csrc/<name>.c``, built (or found) and loaded; {} without a usable C compiler, where the
+    caller runs the same steps in NumPy."""
+    csrc = paths.csrc_dir()
+    try:
+        return load_checked(name, [csrc / f"{name}.c"], [csrc], symbols)[2]
+    except Exception:  # noqa: BLE001 - no usable compiler: the caller's NumPy steps
+        return {}
+
+
 @functools.lru_cache(maxsize=1)
 def kernel() -> ctypes.CDLL:
     """The stand-alone eigen kernel (``csrc/mg_eig.c``) with its batch entry points declared:

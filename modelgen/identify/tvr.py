@@ -73,20 +73,15 @@ def _band_library() -> dict:
     """The compiled pentadiagonal routines (``csrc/mg_band.c``) by name, or {} without a C compiler."""
     import ctypes
 
-    from modelgen import paths
-    from modelgen.codegen.build import load_checked
+    from modelgen.codegen.build import project_kernels
 
-    csrc = paths.csrc_dir()
     long, ptr = ctypes.c_long, ctypes.c_void_p
-    try:
-        _, _, fns = load_checked("mg_band", [csrc / "mg_band.c"], [csrc],
-                                 {"mg_pentadiag_solve": [long, long] + [ptr] * 3,
-                                  "mg_pentadiag_noise_band": [long] + [ptr] * 4,
-                                  "mg_tvr_steps": [long] + [ptr] * 10,
-                                  "mg_pentadiag_factor": [long] + [ptr] * 2,
-                                  "mg_pentadiag_substitute": [long, long] + [ptr] * 2})
-    except Exception:  # no usable compiler: LAPACK (the same solution, slower at this bandwidth)
-        return {}
+    # {} without a usable compiler: LAPACK (the same solution, slower at this bandwidth)
+    fns = project_kernels("mg_band", {"mg_pentadiag_solve": [long, long] + [ptr] * 3,
+                                      "mg_pentadiag_noise_band": [long] + [ptr] * 4,
+                                      "mg_tvr_steps": [long] + [ptr] * 10,
+                                      "mg_pentadiag_factor": [long] + [ptr] * 2,
+                                      "mg_pentadiag_substitute": [long, long] + [ptr] * 2})
     for fn in fns.values():
         fn.restype = ctypes.c_long
     return fns

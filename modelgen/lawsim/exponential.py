@@ -390,16 +390,10 @@ def _sweep_kernel():
     """The compiled composition of the exact steps (``csrc/mg_law.c``), or None without a C compiler."""
     import ctypes
 
-    from .. import paths
-    from ..codegen.build import load_checked
+    from ..codegen.build import project_kernels
 
-    csrc = paths.csrc_dir()
-    try:
-        _, _, fns = load_checked("mg_law", [csrc / "mg_law.c"], [csrc],
-                                 {"mg_affine_sweep": [ctypes.c_long] * 3 + [ctypes.c_void_p] * 4})
-    except Exception:  # noqa: BLE001 - no usable compiler: the prefix scan in NumPy
-        return None
-    return fns["mg_affine_sweep"]
+    fns = project_kernels("mg_law", {"mg_affine_sweep": [ctypes.c_long] * 3 + [ctypes.c_void_p] * 4})
+    return fns.get("mg_affine_sweep")
 
 
 def _compose(integ: Integrator, x: np.ndarray, out: np.ndarray, compiled: bool = True) -> None:

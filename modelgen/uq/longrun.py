@@ -307,16 +307,10 @@ def _filter_kernel():
     """The compiled steps of :func:`_reml_filter` (``csrc/mg_reml.c``), or None without a C compiler."""
     import ctypes
 
-    from .. import paths
-    from ..codegen.build import load_checked
+    from ..codegen.build import project_kernels
 
-    csrc = paths.csrc_dir()
-    try:
-        _, _, fns = load_checked("mg_reml", [csrc / "mg_reml.c"], [csrc],
-                                 {"mg_reml_steps": [ctypes.c_long] * 5 + [ctypes.c_void_p] * 7})
-    except Exception:  # noqa: BLE001 - no usable compiler: the same steps in NumPy
-        return None
-    return fns["mg_reml_steps"]
+    fns = project_kernels("mg_reml", {"mg_reml_steps": [ctypes.c_long] * 5 + [ctypes.c_void_p] * 7})
+    return fns.get("mg_reml_steps")
 
 
 def _reml_filter(u: np.ndarray, X: np.ndarray, tau_short, share_short, tau_long, share_long,
