@@ -11,6 +11,8 @@ import json
 import numpy as np
 import pytest
 
+from link_export import LINK, write_link
+
 from modelgen.cli import main
 
 HEADER = "time,application,mu,temperature,normal_force,velocity"
@@ -283,34 +285,6 @@ def test_a_decimal_column_is_read_as_its_numbers(tmp_path, capsys):
 
 # --- an application split across two export files ------------------------------------------------
 
-LINK = """
-[file]
-separator = ";"
-decimal = ","
-units_row = true
-[applications]
-split = "column"
-column = "Nr"
-[columns]
-time = { column = "Zeit", unit = "s" }
-mu = { column = "Reibwert" }
-temperature = { column = "Temp", unit = "°C" }
-normal_force = { column = "Fn", unit = "N" }
-velocity = { column = "v", unit = "km/h" }
-"""
-
-
-def _link(path, rows):
-    """A LINK-like export: metadata lines, a header, a units row, semicolons, decimal commas,
-    the speed in km/h."""
-    lines = ["LINK M2800 export", "Program: AK Master", "Section: 5 Fade", "", "Zeit;Nr;Reibwert;Temp;Fn;v",
-             "s;-;-;°C;N;km/h"]
-    lines += [";".join([f"{r[0]:.4f}", str(int(r[1]))] + [f"{x:.6g}" for x in r[2:5]] + [f"{r[5] * 3.6:.6g}"])
-              .replace(".", ",") for r in rows]
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return path
-
-
 def test_an_application_cut_across_two_export_files_is_one_application(tmp_path):
     """An export cut into files in the middle of braking 2 read as four applications (two
     halves of 2, each `ok`, the count and both means wrong). The same id running on in time
@@ -321,7 +295,7 @@ def test_an_application_cut_across_two_export_files_is_one_application(tmp_path)
     rows, means = _procedure()
     cut = int(np.flatnonzero(rows[:, 1] == 2)[200])
     (tmp_path / "link.toml").write_text(LINK)
-    a, b = _link(tmp_path / "a.csv", rows[:cut]), _link(tmp_path / "b.csv", rows[cut:])
+    a, b = write_link(tmp_path / "a.csv", rows[:cut]), write_link(tmp_path / "b.csv", rows[cut:])
     proc = open_profiled(tmp_path / "link.toml", [a, b])
     apps = list(proc.applications())
     assert [x.id for x in apps] == [1, 2, 3] and [x.status for x in apps] == ["ok"] * 3
@@ -330,7 +304,7 @@ def test_an_application_cut_across_two_export_files_is_one_application(tmp_path)
     assert [x["n_applications"] for x in proc.info()["files"]] == [2, 1]   # counted once, in its first file
     later = rows[cut:].copy()
     later[:, 0] -= later[0, 0]                    # the second file's clock starts again
-    apps = list(open_profiled(tmp_path / "link.toml", [a, _link(tmp_path / "c d.csv", later)]).applications())
+    apps = list(open_profiled(tmp_path / "link.toml", [a, write_link(tmp_path / "c d.csv", later)]).applications())
     assert len(apps) == 4 and apps[1].source == "a.csv Nr 2"
     assert apps[2].source == ("c d.csv Nr 2 (the id that ends a.csv; its time does not run on from there: another "
                               "application)")

@@ -10,6 +10,8 @@ import json
 import numpy as np
 import pytest
 
+from link_export import LINK, write_link
+
 from modelgen.cli import main
 
 HEADER = "time,application,mu,temperature,normal_force,velocity"
@@ -105,37 +107,8 @@ def test_honest_logger_rates_get_no_time_unit_note(tmp_path, capsys, rate):
 
 # --- an application joined across two exports: messages name each file's own line ---------------
 
-LINK = """
-[file]
-separator = ";"
-decimal = ","
-units_row = true
-[applications]
-split = "column"
-column = "Nr"
-[columns]
-time = { column = "Zeit", unit = "s" }
-mu = { column = "Reibwert" }
-temperature = { column = "Temp", unit = "°C" }
-normal_force = { column = "Fn", unit = "N" }
-velocity = { column = "v", unit = "km/h" }
-"""
 #: the file line of the first data row of a LINK-like export (4 metadata lines, header, units)
 LINK_FIRST = 7
-
-
-def _link(path, rows, blank_after=()):
-    """A LINK-like export: metadata lines, a header, a units row, semicolons, decimal commas,
-    the speed in km/h; a blank line after each data row index of ``blank_after``."""
-    lines = ["LINK M2800 export", "Program: AK Master", "Section: 5 Fade", "", "Zeit;Nr;Reibwert;Temp;Fn;v",
-             "s;-;-;°C;N;km/h"]
-    for i, r in enumerate(rows):
-        lines.append(";".join([f"{r[0]:.4f}", str(int(r[1]))] + [f"{x:.6g}" for x in r[2:5]]
-                              + [f"{r[5] * 3.6:.6g}"]).replace(".", ","))
-        if i in blank_after:
-            lines.append("")
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return path
 
 
 def test_a_problem_in_the_second_file_of_a_joined_application_names_that_file_and_its_line(tmp_path):
@@ -150,7 +123,7 @@ def test_a_problem_in_the_second_file_of_a_joined_application_names_that_file_an
     cut = int(second[200])
     rows[cut + 50:cut + 60, 4] = -5.0
     (tmp_path / "link.toml").write_text(LINK)
-    a, b = _link(tmp_path / "a.csv", rows[:cut]), _link(tmp_path / "b.csv", rows[cut:])
+    a, b = write_link(tmp_path / "a.csv", rows[:cut]), write_link(tmp_path / "b.csv", rows[cut:])
     proc = open_profiled(tmp_path / "link.toml", [a, b])
     app = proc.index[1]
     assert app.status == "failed" and app.source == "a.csv Nr 2 + b.csv Nr 2 (one application across two files)"
@@ -161,8 +134,8 @@ def test_a_problem_in_the_second_file_of_a_joined_application_names_that_file_an
     rows[cut + 50:cut + 60, 4] = 200.0
     k = int(second[150])
     rows[k:k + 10, 4] = -5.0
-    proc = open_profiled(tmp_path / "link.toml", [_link(tmp_path / "a.csv", rows[:cut]),
-                                                  _link(tmp_path / "b.csv", rows[cut:])])
+    proc = open_profiled(tmp_path / "link.toml", [write_link(tmp_path / "a.csv", rows[:cut]),
+                                                  write_link(tmp_path / "b.csv", rows[cut:])])
     assert proc.index[1].reason.startswith(f"negative normal force: -5 at row {LINK_FIRST + k} of a.csv "
                                            f"(t={rows[k, 0]:.6g} s)"), proc.index[1].reason
     assert proc.index[1].first_row == LINK_FIRST + int(second[0])
@@ -176,7 +149,7 @@ def test_rows_of_a_profiled_export_are_the_lines_of_the_file_past_blank_lines(tm
     rows, _ = _procedure(n_app=1)
     rows[200:210, 4] = -5.0
     (tmp_path / "link.toml").write_text(LINK)
-    path = _link(tmp_path / "a.csv", rows, blank_after=(10, 20, 30))
+    path = write_link(tmp_path / "a.csv", rows, blank_after=(10, 20, 30))
     reason = open_profiled(tmp_path / "link.toml", path).index[0].reason
     line = LINK_FIRST + 200 + 3
     assert reason.startswith(f"negative normal force: -5 at row {line} (t="), reason
@@ -339,7 +312,7 @@ def test_an_empty_id_cell_of_a_profiled_export_is_refused_not_a_new_application(
     row (5 applications for 3). A plain file refuses a missing id; now the export too, in one
     line naming the file, the column and the line."""
     rows, _ = _procedure()
-    path = _link(tmp_path / "e.csv", rows)
+    path = write_link(tmp_path / "e.csv", rows)
     lines = path.read_text(encoding="utf-8").splitlines()
     k = LINK_FIRST - 1 + 700
     for i in range(LINK_FIRST - 1, len(lines)):
