@@ -4,7 +4,8 @@ against scipy's QZ of the companion pencil written here."""
 
 import numpy as np
 import pytest
-import scipy.linalg
+
+from fe_reference import qz
 
 import modelgen
 from modelgen.fe.cea import CEAOptions
@@ -16,15 +17,6 @@ FLUTTER = {"kappa_R": 1.5, "mu": 0.5}
 @pytest.fixture(scope="module")
 def model(tmp_path_factory):
     return modelgen.load_model(write_example(tmp_path_factory.mktemp("fe_edges"))["coulomb"])
-
-
-def qz(M, D, K):
-    M, D, K = (np.asarray(X.todense()) for X in (M, D, K))
-    n = M.shape[0]
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-K, -D]])
-    B = np.block([[np.eye(n), np.zeros((n, n))], [np.zeros((n, n)), M]])
-    lam = scipy.linalg.eigvals(A, B)
-    return lam[np.isfinite(lam)]
 
 
 @pytest.mark.parametrize("dense_below", [0, 10**6])

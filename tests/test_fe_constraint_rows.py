@@ -8,7 +8,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from modelgen.cli import main
-from test_fe_triangle_storage import qz, ring, write_ring
+from fe_reference import qz
+from test_fe_triangle_storage import ring, write_ring
 
 
 def with_rows(A, diagonal):

@@ -3,23 +3,13 @@ extrapolates there); its numbers are checked against scipy's QZ of the full matr
 
 import warnings
 
-import numpy as np
 import pytest
-import scipy.linalg
+
+from fe_reference import qz
 
 import modelgen
 from modelgen.fe.example import write_example
 from modelgen.fe.reduce import ExtrapolationWarning, compare
-
-
-def qz(M, D, K):
-    """Every finite eigenvalue of λ²M + λD + K (QZ of the companion pencil)."""
-    M, D, K = (np.asarray(X.todense()) for X in (M, D, K))
-    n = M.shape[0]
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-K, -D]])
-    B = np.block([[np.eye(n), np.zeros((n, n))], [np.zeros((n, n)), M]])
-    lam = scipy.linalg.eigvals(A, B)
-    return lam[np.isfinite(lam)]
 
 
 @pytest.fixture(scope="module")

@@ -5,8 +5,9 @@ number is checked against scipy's QZ of the companion pencil written here."""
 import json
 
 import numpy as np
-import scipy.linalg
 import scipy.sparse as sp
+
+from fe_reference import qz
 
 from modelgen.cli import main
 
@@ -26,16 +27,6 @@ def ring(N=8, k=1e6, kg=2e5, kn=3e5, m=0.05, mp=0.2, beta=1e-6):
     M = sp.diags(np.r_[m * np.ones(2 * N), mp], format="csr")
     E = sp.csr_matrix(([kn, -kn], ([0, 0], [w0, pad])), shape=K.shape)
     return M, beta * K, K, E
-
-
-def qz(M, D, K):
-    """Every finite eigenvalue of λ²M + λD + K (QZ of the companion pencil)."""
-    M, D, K = (np.asarray(X.todense()) for X in (M, D, K))
-    n = M.shape[0]
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-K, -D]])
-    B = np.block([[np.eye(n), np.zeros((n, n))], [np.zeros((n, n)), M]])
-    lam = scipy.linalg.eigvals(A, B)
-    return lam[np.isfinite(lam)]
 
 
 def write_ring(folder, M, D, K, E, symmetry=""):
