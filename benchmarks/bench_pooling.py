@@ -125,6 +125,7 @@ def _generator_population(metadata: dict, names: tuple, space: str, library):
 def _oracle(ms, before: list, metadata: dict, seed: int, stable: np.ndarray) -> dict:
     """P(stable) and its sd with the generator's population taken as known (module doc)."""
     from modelgen.uq import pooled
+    from modelgen.uq.streams import seed_words
 
     records = copy.deepcopy(before)
     names = tuple(ms.parameter_names)
@@ -136,7 +137,7 @@ def _oracle(ms, before: list, metadata: dict, seed: int, stable: np.ndarray) -> 
     study = copy.copy(ms)
     study.records = records
     scale = ms.scale if ms.scale is not None else np.ones(len(records))
-    ps = pooled.stability_probabilities(study, scale, (seed, 0x9B, 0), 200)[0]["p_stable"]
+    ps = pooled.stability_probabilities(study, scale, seed_words(seed, 0x9B, ms.model), 200)[0]["p_stable"]
     return {"oracle": float(ps["expected"]), "oracle_sd": float(ps["sd"]), "oracle_err": ps["expected"] - stable.mean()}
 
 

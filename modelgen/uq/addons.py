@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import checks, decomposition, operating
+from .streams import seed_words
 from .tasks import law_of
 from ..runtime.progress import Stages
 
@@ -39,11 +40,11 @@ class Frozen:
 def run_addons(studies: dict, sims: dict, options, stages: Stages) -> dict:
     """Add the entries to every ``ms.summary`` (and its applications.csv columns); returns
     ``{"decomposition": dict | None, "frozen": {model with states: Frozen}}``."""
-    for k, ms in enumerate(studies.values()):
+    for ms in studies.values():
         if ms.fe is not None:
             _matrix_model_entries(ms, options)
         else:
-            _checks(ms, k, options, stages)
+            _checks(ms, options, stages)
     symbolic = {name: ms for name, ms in studies.items() if ms.fe is None}
     frozen = _frozen_limits(symbolic)
     for name, ms in studies.items():
@@ -78,8 +79,10 @@ def _matrix_model_entries(ms, options) -> None:
         ms.summary["time_scale_sweep"] = {"available": False, "reason": MATRIX_MODEL_REASON}
 
 
-def _checks(ms, index: int, options, stages: Stages) -> None:
-    """The extremes check and the identification uncertainty of one model."""
+def _checks(ms, options, stages: Stages) -> None:
+    """The extremes check and the identification uncertainty of one model; their draws are
+    keyed by the study's seed and the model's own content (:mod:`.streams`), never by its
+    place among the study's models."""
     s = _scale(ms)
     envelopes = None
     if options.extremes_check:
@@ -92,7 +95,7 @@ def _checks(ms, index: int, options, stages: Stages) -> None:
         with stages.stage(f"identification uncertainty {ms.label}"):
             if envelopes is None:
                 envelopes = ms.grid.envelope(np.where(np.isfinite(ms.nominal)[:, None], ms.values, np.nan))
-            entry, columns = checks.identification(ms, s, (int(options.seed), 0x1D, index),
+            entry, columns = checks.identification(ms, s, seed_words(options.seed, 0x1D, ms.model),
                                                    options.identification_draws, *envelopes)
             ms.summary["identification"] = entry
             ms.columns.update(columns)
@@ -100,7 +103,7 @@ def _checks(ms, index: int, options, stages: Stages) -> None:
             from .pooled import stability_probabilities
 
             with stages.stage(f"P(stable | data) {ms.label}"):
-                entry, columns = stability_probabilities(ms, s, (int(options.seed), 0x9B, index),
+                entry, columns = stability_probabilities(ms, s, seed_words(options.seed, 0x9B, ms.model),
                                                          options.identification_draws)
                 ms.summary["pooling"].update(entry)
                 ms.columns.update(columns)

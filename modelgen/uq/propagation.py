@@ -52,7 +52,7 @@ Integration hook (what the study calls per model whose fits carry a covariance; 
 and ``cov`` in application order, NaN rows for applications without one)::
 
     sd_lin, _, nominal = linearised(max_real, mean, cov)
-    result = sampled(max_real, mean, cov, seed=(options.seed, model_index),
+    result = sampled(max_real, mean, cov, seed=streams.seed_words(options.seed, 0x1D, model),
                      log_mask=np.all(mean > 0, axis=0))
     summary["identification"] = summarise(nominal, sd_lin, result, grid, band_lower, band_upper)
 
@@ -143,7 +143,8 @@ def draw(mean, cov, n_draws: int = DEFAULT_DRAWS, seed=0, log_mask=None) -> np.n
     mapped to logarithms (``C_ij / (m_i m_j)``), which requires their mean to be positive
     (elsewhere the draw falls back to normal). A covariance that is not positive
     semi-definite by rounding is projected onto its non-negative eigenvalues. ``seed``: an
-    int or a tuple of ints (e.g. the study's seed and the model's index).
+    int or a tuple of ints (e.g. :func:`.streams.seed_words`: the study's seed, a tag and
+    the model's content key).
     """
     mean, _ = _check(mean, cov)
     return np.concatenate([x for _, x in draw_blocks(mean, cov, n_draws, seed, log_mask, rows=max(len(mean), 1))]) \

@@ -36,6 +36,7 @@ from ..fe.model import FEModel, is_matrix_model
 from .addons import run_addons
 from ..workspace import Workspace
 from .plan import StudyPlan, check_matrix_options, plan_study
+from .streams import seed_words
 from .tasks import AppRecord, failed_chunk, fit_chunk, law_of, mc_chunk, prepared_law
 
 __all__ = ["StudyOptions", "ModelStudy", "StudyResult", "StudyPlan", "run_study", "run_plan", "plan_study",
@@ -590,11 +591,12 @@ def model_block_length(ms: ModelStudy, opts: StudyOptions) -> tuple[float, str]:
     return bootstrap.procedure_block_length(opts.bootstrap_method, model_series(ms))
 
 
-def _monte_carlo(ms: ModelStudy, opts: StudyOptions, executor: Executor, model_index: int, stages: Stages,
-                 description) -> dict:
+def _monte_carlo(ms: ModelStudy, opts: StudyOptions, executor: Executor, stages: Stages, description) -> dict:
     """P(stable) from ``opts.mc`` parameter sets drawn from a joint normal fitted to the
     usable applications' parameters (model units; logarithms where all are positive); the
-    executor's workers evaluate them in the workspace they build from ``description``."""
+    executor's workers evaluate them in the workspace they build from ``description``. Chunk
+    ``k`` draws from the stream of the study's seed, the model's own content and ``k``
+    (:mod:`.streams`): no other model in the study changes them."""
     valid = np.isfinite(ms.nominal)
     if int(valid.sum()) < 2 or ms.summary.get("p_stable", {}).get("determined", True) is False:
         return {"n": int(opts.mc), "n_valid": 0, "p_stable": None, "std_error": None, "available": False,
@@ -609,7 +611,7 @@ def _monte_carlo(ms: ModelStudy, opts: StudyOptions, executor: Executor, model_i
     cov = np.atleast_2d(np.cov(Z, rowvar=False)) if Z.shape[0] > 1 else np.zeros((Z.shape[1],) * 2)
     sizes = [MC_CHUNK] * (opts.mc // MC_CHUNK) + ([opts.mc % MC_CHUNK] if opts.mc % MC_CHUNK else [])
     tasks = [(description, ms.source or ms.name, opts.backend, ms.parameter_names, mean, cov, log_mask, size,
-              (int(opts.seed), 0x3C, model_index, k)) for k, size in enumerate(sizes)]
+              seed_words(opts.seed, 0x3C, ms.model, k)) for k, size in enumerate(sizes)]
     with stages.stage(f"monte carlo {ms.label}", total=len(tasks)) as advance:
         parts = executor.map(mc_chunk, tasks, progress=advance)
     v = np.concatenate(parts) if parts else np.empty(0)
@@ -813,8 +815,8 @@ def _run(data, columns, plan: StudyPlan, evaluators: dict, executor: Executor, s
             _attach_summary(ms, summaries[n], {"pooling": pooling, "similarity": scales}, n, steps[n])
     added = run_addons(studies, sims, options, stages)
     if options.mc > 0:
-        for k, ms in enumerate(studies.values()):
-            ms.summary["monte_carlo"] = _monte_carlo(ms, options, executor, k, stages, plan.workspace.description)
+        for ms in studies.values():
+            ms.summary["monte_carlo"] = _monte_carlo(ms, options, executor, stages, plan.workspace.description)
     with stages.stage("bias example"):
         example = _example(apps, studies, options)
     summary = _summary(summaries, path, data is None, procedure, apps, scales, models, options, executor, stages,
