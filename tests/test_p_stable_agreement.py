@@ -41,8 +41,8 @@ def test_disjoint_intervals_are_a_disagreement_in_words_with_the_number_to_desig
 
 
 def test_overlapping_intervals_agree_and_say_nothing():
-    # the default study's Ostermeyer numbers: 0.3189 (identification 0.2863 ... 0.3579) and 0.3249 (0.3134 ... 0.3364)
-    out = compare(_entry(0.3189, (0.2863, 0.3579), (0.3249, 0.3134, 0.3364)))
+    # the default study's Ostermeyer numbers: 0.3189 (identification 0.2907 ... 0.3557) and 0.3247 (0.3132 ... 0.3361)
+    out = compare(_entry(0.3189, (0.2907, 0.3557), (0.3247, 0.3132, 0.3361)))
     assert out["available"] and out["agree"] is True and out["sentence"] == ""
     # touching is overlapping; the nominal itself widens an interval that misses it
     assert compare(_entry(0.24, (0.18, 0.24), (0.30, 0.24, 0.36)))["agree"] is True
