@@ -119,13 +119,20 @@ def test_operating_point_choices_run_end_to_end(tiny, tmp_path, choice):
     if choice == "model":
         assert np.all(s == 1.0) and res["similarity"]["s"] == 1.0
     else:
-        # each application's own factor: q_model over its own mean load-speed product
+        # each application's own factor: the fixed point s_i = q_model(s_i) / q_i over its own mean
+        # load-speed product q_i, where the model's coefficient is the law's steady value at q_i
+        # (Hoffmann statics by hand: K11 x1 + (K12 + mu k2) x2 = 0, K21 x1 + K22 x2 = -m g)
         from modelgen.data import open_procedure
 
         law = modelgen.load_model("hoffmann_ostermeyer").symbolic.friction_law
         q = {a.id: scaling.application_quantity(a, law) for a in open_procedure(tiny).applications()}
-        q_model = res["similarity"]["r_ref_model"]
-        np.testing.assert_allclose(s, [q_model / q[int(r["application"])] for r in rows], rtol=1e-12)
+
+        def fixed_point(q_i):
+            mu = 0.0736 * (20.0 + 10.0 * q_i) / (10.0 + q_i)
+            x2 = np.linalg.solve([[17.5 + 5.0, -5.0 + mu * 18.0], [-5.0, 18.0 + 5.0]], [0.0, -9.81])[1]
+            return -18.0 * x2 / q_i
+
+        np.testing.assert_allclose(s, [fixed_point(q[int(r["application"])]) for r in rows], rtol=1e-10)
         assert np.ptp(s) > 0 and res["similarity"]["s_per_application"]["min"] <= s.min()
     choices = res["reference_sensitivity"]["choices"]
     assert choices[choice]["p_stable"] == res["p_stable"]["nominal"]

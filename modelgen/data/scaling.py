@@ -9,11 +9,17 @@ inputs in the model. With
 
     s = q_model / q_ref
 
-(``q_model``: ``q`` at the model's operating point, default parameters; ``q_ref``: the
-procedure's reference value, by default the median over usable applications of each
-application's mean ``q`` on the measured inputs), a parameter's model value is
-``p * s**e_quantity``. The ``time`` exponents scale the law's rates relative to the
-mechanics: rates ``f`` times faster map ``p -> p * f**(-e_time)``.
+(``q_ref``: the procedure's reference value, by default the median over usable
+applications of each application's mean ``q`` on the measured inputs), a parameter's
+model value is ``p * s**e_quantity``. ``q_model`` is ``q`` at the model's operating
+point: its steady state at the default mechanics *with the law mapped by this s*
+(:func:`mapped_operating_point`), so ``s`` is the fixed point ``s = q_model(s) / q_ref``.
+The law's default parameters are in tribometer units; evaluated unmapped at the model's
+inputs they would put the model at an operating point that depends on the units the
+model is written in. At the fixed point the model's steady coefficient is the law's at
+``q_ref`` (the map leaves the law invariant), whatever the model's units. The ``time``
+exponents scale the law's rates relative to the mechanics: rates ``f`` times faster map
+``p -> p * f**(-e_time)``.
 
 A law with inputs and without ``[similarity]`` is refused with one line when the study
 needs the map (never passed through unscaled); a law without inputs (Coulomb) needs none.
@@ -140,6 +146,12 @@ def application_quantity(app, law, quantity=None) -> float:
     return float(np.mean(q)) if q.size else float("nan")
 
 
+def application_quantities(apps, law) -> np.ndarray:
+    """:func:`application_quantity` of every application (n,), the matched quantity lambdified once."""
+    quantity = matched_quantity(law)
+    return np.array([application_quantity(a, law, quantity) for a in apps], dtype=np.float64)
+
+
 def reference_value(per_application) -> float:
     """q_ref: the median of the per-application means (non-finite ones left out)."""
     values = np.asarray(per_application, dtype=np.float64)
@@ -151,12 +163,27 @@ def reference_value(per_application) -> float:
 
 @functools.singledispatch
 def operating_point(model, evaluator=None) -> dict:
-    """The model's operating point at its default parameters.
+    """The model's operating point at its default parameters, the law's as they are (``s = 1``).
 
     Returns ``{"inputs": contact quantity -> value, "q": matched quantity there}`` from the
     mechanics' ``[operating_point]`` at the steady state of the model's ``evaluator`` (None:
-    one built for this call, ``model.evaluator()``).
+    one built for this call, ``model.evaluator()``). The operating point of the similarity
+    map, with the law in model units, is :func:`mapped_operating_point`.
     """
+    _point_declared(model)
+    eq = (evaluator if evaluator is not None else model.evaluator()).equilibrium({})
+    inputs = {name: float(np.asarray(v).ravel()[0]) for name, v in _point_inputs(model, eq, {}).items()}
+    out = {"inputs": inputs}
+    quantity = model.facts.functions["quantity"]
+    if quantity is not None:                       # matched_quantity's function, at the operating point
+        out["q"] = float(np.asarray(quantity(*(np.float64(inputs[k]) for k in model.facts.input_names)),
+                                    dtype=np.float64))
+    return out
+
+
+def _point_declared(model) -> None:
+    """Refuse (one line naming the mechanics file) a symbolic model whose mechanics declare no
+    ``[operating_point]`` for every input of the law."""
     facts = model.facts
     point = facts.operating_point
     if point is None:
@@ -167,15 +194,17 @@ def operating_point(model, evaluator=None) -> dict:
     if missing:
         raise UserError(f"key 'operating_point.quantities': the law uses {missing[0]!r}, which the operating "
                         f"point does not list", source=str(model.spec.mechanics.path))
-    eq = (evaluator if evaluator is not None else model.evaluator()).equilibrium({})
-    namespace = {f"{name}_0": float(np.asarray(value).ravel()[0]) for name, value in eq.items()}
+
+
+def _point_inputs(model, eq: dict, params: dict) -> dict:
+    """The contact quantities of a symbolic model's ``[operating_point]`` at its steady state
+    ``eq`` (name -> (N,)) with the parameters ``params`` (the others at their defaults)."""
+    n = np.asarray(next(iter(eq.values()))).size if eq else 1
+    namespace = {f"{name}_0": np.asarray(value, dtype=np.float64).reshape(-1) for name, value in eq.items()}
     namespace.update(model.parameters)
-    inputs = {name: float(fn(*(namespace[s] for s in names))) for name, (names, fn) in point.items()}
-    out = {"inputs": inputs}
-    quantity = facts.functions["quantity"]
-    if quantity is not None:                       # matched_quantity's function, at the operating point
-        out["q"] = float(np.asarray(quantity(*(np.float64(inputs[k]) for k in facts.input_names)), dtype=np.float64))
-    return out
+    namespace.update({k: np.asarray(v, dtype=np.float64) for k, v in params.items()})
+    return {name: np.broadcast_to(np.asarray(fn(*(namespace[s] for s in names)), dtype=np.float64), (n,))
+            for name, (names, fn) in model.facts.operating_point.items()}
 
 
 @operating_point.register
@@ -195,6 +224,164 @@ def _matrix_operating_point(model: FEModel, evaluator=None) -> dict:
     if law.similarity is not None:
         out["q"] = float(matched_quantity(law)({k: np.float64(v) for k, v in inputs.items()}))
     return out
+
+
+#: the fixed point s = q_model(s) / q_ref has converged when s moves by at most this, relatively
+FIXED_POINT_RTOL = 1e-12
+#: iterations allowed (the Hoffmann models converge in 4 to 6 secant steps)
+FIXED_POINT_ITERATIONS = 50
+
+
+def model_quantity(model, evaluator, params: dict) -> tuple[np.ndarray, dict, np.ndarray]:
+    """``q`` at the model's steady state with the law's parameters ``params`` (model units,
+    name -> (N,); mechanics at their defaults): ``(q (N,), inputs name -> (N,), reason (N,))``,
+    NaN and the evaluator's reason where the steady state is not valid."""
+    if isinstance(model, FEModel):
+        from ..fe.evaluator import operating_values
+
+        P = evaluator.parameter_array(params) if evaluator is not None else _matrix_columns(model, params)
+        values = operating_values(model, P)
+        law = model.law
+        inputs = {name: np.asarray(values[name], dtype=np.float64) for name in law.input_names}
+        fn, names = matched_quantity(law), law.input_names
+    else:
+        _point_declared(model)
+        evaluator = evaluator if evaluator is not None else model.evaluator()
+        inputs = _point_inputs(model, evaluator.equilibrium(params), params)
+        names = model.facts.input_names
+        quantity = model.facts.functions["quantity"]
+        fn = lambda values: np.asarray(quantity(*(values[k] for k in names)), dtype=np.float64)  # noqa: E731
+    n = next(iter(inputs.values())).size
+    with np.errstate(invalid="ignore", over="ignore"):
+        q = np.broadcast_to(fn({k: inputs[k] for k in names}), (n,)).astype(np.float64)
+    reason = np.full(n, "", dtype=object)
+    bad = ~(np.isfinite(q) & (q > 0))
+    if bad.any():
+        why = _reasons(evaluator, params, n) if evaluator is not None else np.full(n, "", dtype=object)
+        reason[bad] = [w or f"the matched quantity is {v:.6g} there, not positive" for w, v in zip(why[bad], q[bad])]
+    return q, inputs, reason
+
+
+def _matrix_columns(model, params: dict) -> np.ndarray:
+    n = max([np.asarray(v).size for v in params.values()] or [1])
+    return np.array([np.broadcast_to(np.asarray(params.get(k, v), dtype=np.float64), (n,))
+                     for k, v in model.parameters.items()], dtype=np.float64)
+
+
+def _reasons(evaluator, params: dict, n: int) -> np.ndarray:
+    try:
+        _, why = evaluator.validity(params)
+    except (AttributeError, NotImplementedError):
+        return np.full(n, "", dtype=object)
+    return np.broadcast_to(np.asarray(why, dtype=object), (n,)).copy()
+
+
+def mapped_operating_point(model, evaluator, q_ref, strict: bool = True) -> dict:
+    """The model's operating point with its law mapped to model units: the fixed point
+    ``s = q_model(s) / q_ref``, for one reference value or an array of them (K,).
+
+    ``q_model(s)``: the matched quantity at the model's steady state (mechanics at their
+    defaults) with the law's default parameters (tribometer units) mapped by ``s``
+    (:func:`to_model_units`). Solved by secant steps on ``log s`` from ``s_0 = q_model(1) /
+    q_ref`` (the law unmapped), to :data:`FIXED_POINT_RTOL`. Returns ``{"s", "q", "inputs":
+    name -> (K,), "iterations", "reason": (K,) "" where converged}`` (arrays, or floats for a
+    scalar ``q_ref``; ``"unmapped"``: ``{"inputs", "q"}`` at ``s = 1``, the law's defaults used
+    as model units, the start of the iteration). ``strict``: a :class:`~modelgen.errors.UserError` (one line naming the
+    mechanics file, the reference value and why) where the fixed point is not found; else
+    NaN there and the reason.
+    """
+    law = model.law
+    scalar = np.ndim(q_ref) == 0
+    q_ref = np.atleast_1d(np.asarray(q_ref, dtype=np.float64))
+    defaults = {k: np.full(q_ref.size, float(model.parameters[k])) for k in law.parameter_names}
+    state = _FixedPoint(model, evaluator, law, defaults, q_ref)
+    state.solve()
+    if strict and state.reason.any():
+        k = int(np.flatnonzero(state.reason != "")[0])
+        raise UserError(f"no operating point of {model.name!r} under the similarity map at q_ref = {q_ref[k]:.6g}: "
+                        f"{state.reason[k]}", source=str(model.spec.mechanics.path))
+    out = {"s": state.s, "q": state.q, "inputs": state.inputs, "iterations": state.iterations,
+           "reason": state.reason, "q_ref": q_ref, "unmapped": state.unmapped}
+    if scalar:
+        out = {"s": float(state.s[0]), "q": float(state.q[0]), "iterations": state.iterations,
+               "inputs": {k: float(v[0]) for k, v in state.inputs.items()}, "reason": str(state.reason[0]),
+               "q_ref": float(q_ref[0]), "unmapped": state.unmapped}
+    return out
+
+
+def median_and_application_points(model, evaluator, q_median: float, q_apps) -> tuple[dict, np.ndarray]:
+    """The fixed points at the median ``q_ref`` and at every application's own level at once:
+    ``(point, s_apps)``, ``point`` the :func:`mapped_operating_point` result over ``[q_median,
+    q_apps[ok]...]`` (index 0 the median's), ``s_apps`` (n,) each application's own factor
+    ``s_i = q_model(s_i) / q_i`` (NaN where ``q_i`` is not a positive number). A fixed point
+    not found, at the median or at an application's level, is refused in one line naming the
+    mechanics file and the application."""
+    q_apps = np.asarray(q_apps, dtype=np.float64)
+    ok = np.isfinite(q_apps) & (q_apps > 0)
+    fixed = mapped_operating_point(model, evaluator, np.concatenate([[q_median], q_apps[ok]]), strict=False)
+    reason, where = fixed["reason"], str(model.spec.mechanics.path)
+    if reason[0]:
+        raise UserError(f"no operating point of {model.name!r} under the similarity map at the median q_ref = "
+                        f"{q_median:.6g}: {reason[0]}", source=where)
+    bad = reason[1:] != ""
+    if bad.any():
+        k = int(np.flatnonzero(ok)[np.flatnonzero(bad)[0]])
+        raise UserError(f"no operating point of {model.name!r} under the similarity map at the level of application "
+                        f"{k} (q = {q_apps[k]:.6g}): {reason[1:][bad][0]}", source=where)
+    s = np.full(q_apps.size, np.nan)
+    s[ok] = fixed["s"][1:]
+    return fixed, s
+
+
+class _FixedPoint:
+    """Secant iteration on ``h(u) = log(q_model(e^u) / q_ref) - u`` for every reference value."""
+
+    def __init__(self, model, evaluator, law, defaults, q_ref):
+        self.model, self.evaluator, self.law, self.defaults, self.q_ref = model, evaluator, law, defaults, q_ref
+        self.reason = np.full(q_ref.size, "", dtype=object)
+        self.iterations = 0
+
+    def g(self, s: np.ndarray) -> np.ndarray:
+        """``q_model(s) / q_ref`` (NaN where the mapped steady state is not valid, its reason kept)."""
+        q, inputs, why = model_quantity(self.model, self.evaluator, to_model_units(self.defaults, s, self.law))
+        self.q, self.inputs = q, inputs
+        fresh = (why != "") & (self.reason == "")
+        self.reason[fresh] = [f"the steady state with the law mapped by s = {v:.6g} is not valid ({w})"
+                              for v, w in zip(s[fresh], why[fresh])]
+        return q / self.q_ref
+
+    def solve(self) -> None:
+        if not (np.all(np.isfinite(self.q_ref)) and np.all(self.q_ref > 0)):
+            raise UserError(f"no scale factor from tribometer to model: the reference value of the matched "
+                            f"quantity must be positive (procedure reference {float(np.min(self.q_ref)):.6g})")
+        u0 = np.zeros(self.q_ref.size)
+        h0 = np.log(self.g(np.ones(self.q_ref.size)))          # s = 1: the law unmapped
+        self.unmapped = {"inputs": {k: float(v[0]) for k, v in self.inputs.items()}, "q": float(self.q[0])}
+        u1 = u0 + h0
+        h1 = np.log(self.g(np.exp(u1))) - u1
+        self.iterations = 2
+        while True:
+            done = np.abs(h1) <= FIXED_POINT_RTOL
+            if np.all(done | (self.reason != "")):
+                break
+            if self.iterations >= FIXED_POINT_ITERATIONS:
+                stuck = ~done & (self.reason == "")
+                self.reason[stuck] = [f"the fixed point s = q_model(s) / q_ref did not converge in "
+                                      f"{self.iterations} iterations (s = {np.exp(u):.6g}, relative change "
+                                      f"{abs(h):.3g})" for u, h in zip(u1[stuck], h1[stuck])]
+                break
+            with np.errstate(divide="ignore", invalid="ignore"):
+                slope = (h1 - h0) / (u1 - u0)
+                step = np.where(np.isfinite(slope) & (slope != 0), -h1 / slope, h1)   # else a plain step
+            step = np.where(done, 0.0, np.clip(step, -2.0, 2.0))
+            u0, h0 = u1, h1
+            u1 = u1 + step
+            h1 = np.where(done, h0, np.log(self.g(np.exp(u1))) - u1)
+            self.iterations += 1
+        bad = self.reason != ""
+        self.s = np.where(bad, np.nan, self.q / self.q_ref)
+        self.q = np.where(bad, np.nan, self.q)
+        self.inputs = {k: np.where(bad, np.nan, v) for k, v in self.inputs.items()}
 
 
 def reference_power(procedure_or_truth) -> float:

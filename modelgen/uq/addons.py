@@ -187,15 +187,14 @@ def _decomposition(studies: dict, frozen: dict, sims: dict, options) -> dict | N
 
 def _own_level_limit(plain, rich, sim) -> np.ndarray | None:
     """The constant law at ``rich``'s ``mu_0`` with every application's law read at its own
-    load-speed level (similarity factor ``q_model / q_i``); None when the law needs no map
+    load-speed level (similarity factor ``s_i = q_model(s_i) / q_i``, the fixed point of
+    :func:`modelgen.data.scaling.median_and_application_points`); None when the law needs no map
     (then there is no similarity part) or the study already maps per application."""
     from ..data import scaling
 
     if sim is None or sim.q_model is None or sim.choice == "per-application":
         return None
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(np.isfinite(sim.q_applications) & (sim.q_applications > 0),
-                     sim.q_model / sim.q_applications, np.nan)
+    s = sim.s_applications
     params = scaling.to_model_units(operating.nominal_parameters(rich), s, law_of(rich.model))
     max_re, _, _ = decomposition.frozen_limit(plain, rich, params_model=params)
     return max_re

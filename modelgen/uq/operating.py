@@ -4,12 +4,15 @@ A law identified on a tribometer runs in the brake model at the model's own oper
 point (the mechanics file's ``[operating_point]``: steady sliding at the default
 mechanics). How its parameters get there is the law file's ``[similarity]``
 (:mod:`modelgen.data.scaling`): one factor ``s = q_model / q_ref`` of the matched quantity
-``q`` per application. Three choices of ``q_ref`` (``modelgen run --operating-point``):
+``q`` per application, ``q_model`` at the model's steady state with the law's defaults
+mapped by that ``s`` (the fixed point :func:`modelgen.data.scaling.mapped_operating_point`:
+independent of the units the model is written in). Three choices of ``q_ref``
+(``modelgen run --operating-point``):
 
 * ``median`` (default): ``q_ref`` is the median over the applications of each one's mean
   ``q``; every application is mapped with the same ``s``, so its law is carried from the
   procedure's typical load-speed product to the model's;
-* ``per-application``: ``q_ref`` is the application's own mean ``q`` (``s_i = q_model /
+* ``per-application``: ``q_ref`` is the application's own mean ``q`` (``s_i = q_model(s_i) /
   q_i``), so every law is read at the load-speed product it was measured at;
 * ``model``: ``s = 1``, the identified parameters are used in the model as they are (the
   paper's equations (13)-(17) read this way: the law's steady state at the model's own
@@ -53,7 +56,9 @@ class Similarity:
     ``q_applications`` (n,): each application's mean matched quantity on its measured
     inputs (NaN where not usable or not declared); ``q_model``: the quantity at the
     model's operating point; ``q_median``: the median of ``q_applications``; ``entry``:
-    the summary.json record (``results.MODEL.similarity``)."""
+    the summary.json record (``results.MODEL.similarity``); ``s_median``, ``s_applications``
+    (n,): the fixed points ``s = q_model(s) / q_ref`` at the median and at each application's
+    own ``q`` (NaN where it has none), whatever the choice (None without ``[similarity]``)."""
 
     choice: str
     s: np.ndarray
@@ -61,6 +66,8 @@ class Similarity:
     q_applications: np.ndarray
     q_median: float | None
     entry: dict = field(default_factory=dict)
+    s_median: float | None = None
+    s_applications: np.ndarray | None = None
 
 
 def check_choice(choice: str) -> str:
@@ -102,18 +109,20 @@ def similarity(apps, model, evaluator, choice: str = DEFAULT_CHOICE) -> Similari
     if choice == "model" and not _declares_similarity(law):
         return Similarity(choice, np.ones(n), None, np.full(n, np.nan), None, _entry_model_only(model))
     sim = scaling.require_similarity(law)
-    point = scaling.operating_point(model, evaluator)
-    quantity = scaling.matched_quantity(law)
-    q_apps = np.array([scaling.application_quantity(a, law, quantity) for a in apps], dtype=np.float64)
+    q_apps = scaling.application_quantities(apps, law)
     q_median = scaling.reference_value(q_apps)
-    q_model = point["q"]
-    s_median = scaling.scale_factor(q_model, q_median)
+    # the law mapped by s: the fixed point s = q_model(s) / q_ref, at the median and at every
+    # application's own level at once (the start of the iteration, s = 1, is the model choice's point)
+    fixed, s_apps = scaling.median_and_application_points(model, evaluator, q_median, q_apps)
+    point = {"inputs": {k: float(v[0]) for k, v in fixed["inputs"].items()}, "q": float(fixed["q"][0])}
+    q_model, s_median = point["q"], float(fixed["s"][0])
     if choice == "median":
         s = np.full(n, s_median)
     elif choice == "per-application":
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s = np.where(np.isfinite(q_apps) & (q_apps > 0), q_model / q_apps, np.nan)
+        s = s_apps
     else:
+        point = fixed["unmapped"]                                          # s = 1: the law as identified
+        q_model = point["q"]
         s = np.ones(n)
     mapped = ", ".join(_mapped(name, e) for name, e in sim["exponents"].items()
                        if name in set(law.parameter_names))
@@ -126,7 +135,7 @@ def similarity(apps, model, evaluator, choice: str = DEFAULT_CHOICE) -> Similari
         finite = s[np.isfinite(s)]
         entry["s_per_application"] = {"min": float(finite.min()), "median": float(np.median(finite)),
                                       "max": float(finite.max())} if finite.size else None
-    return Similarity(choice, s, q_model, q_apps, q_median, entry)
+    return Similarity(choice, s, q_model, q_apps, q_median, entry, s_median, s_apps)
 
 
 def _entry_model_only(model) -> dict:
@@ -142,8 +151,13 @@ def _mapped(name: str, exponents: dict) -> str:
 
 
 def _description(choice, text, model, q_model, q_median, s_median, s, mapped) -> str:
-    where = (f"the law's matched quantity {text} is {q_model:.4g} at the steady state of {model} at its "
-             f"defaults (q_model)")
+    if choice == "model":
+        where = (f"the law's matched quantity {text} is {q_model:.4g} at the steady state of {model} at its "
+                 f"defaults (q_model)")
+    else:
+        where = (f"the law's matched quantity {text} is {q_model:.4g} at the steady state of {model} at its "
+                 f"default mechanics with the law's defaults mapped by s (q_model, the fixed point "
+                 f"s = q_model(s) / q_ref: the model's steady coefficient is the law's at q_ref, in any units)")
     if choice == "median":
         how = (f"every application is mapped with one factor s = q_model / q_ref = {q_model:.4g} / "
                f"{q_median:.4g} = {s_median:.4g}, q_ref the median over applications of each one's mean "
@@ -151,9 +165,10 @@ def _description(choice, text, model, q_model, q_median, s_median, s, mapped) ->
     elif choice == "per-application":
         finite = s[np.isfinite(s)]
         rng = f"{finite.min():.4g} … {finite.max():.4g}" if finite.size else "none"
-        how = (f"each application is mapped with its own factor s_i = q_model / q_i (q_i its own mean measured "
-               f"{text}; s_i from {rng}, median {s_median:.4g} for the median choice): every law is read at "
-               f"the load-speed level it was measured at and evaluated at the model's one operating point")
+        how = (f"each application is mapped with its own factor s_i = q_model(s_i) / q_i (q_i its own mean "
+               f"measured {text}; s_i from {rng}, median {s_median:.4g} for the median choice): every law is "
+               f"read at the load-speed level it was measured at and evaluated at the model's operating point "
+               f"under its own map")
     else:
         how = (f"the identified parameters are used as they are (s = 1; the procedure's median {text} is "
                f"{q_median:.4g}): the law's steady state is taken at the model's own {text}, as the paper's "
@@ -303,30 +318,31 @@ def reference_sweep(ms, sim: Similarity, points: int = REFERENCE_POINTS) -> dict
         return {"available": False, "reason": "the applications do not span a range of the matched quantity"}
     raw = nominal_parameters(ms)
     grid = np.unique(np.concatenate([np.geomspace(q.min(), q.max(), points), [sim.q_median]]))
+    fixed = scaling.mapped_operating_point(ms.model, ms.evaluator, grid, strict=False)   # NaN where none
     p, n_valid = [], []
-    for q_ref in grid:
-        values = _evaluate(ms.evaluator, scaling.to_model_units(raw, sim.q_model / q_ref, law))
-        x = values[usable]
-        p.append(cdf.p_stable(x))
-        n_valid.append(int(np.isfinite(x).sum()))
     choices = {}
-    for choice, s in (("median", np.full(ms.nominal.size, sim.q_model / sim.q_median)),
-                      ("per-application", np.where(usable, sim.q_model / np.where(usable, sim.q_applications, 1.0),
-                                                   np.nan)),
+    for choice, s in (("median", np.full(ms.nominal.size, sim.s_median)),
+                      ("per-application", np.where(usable, sim.s_applications, np.nan)),
                       ("model", np.ones(ms.nominal.size))):
         if choice == sim.choice:
             x = ms.nominal[usable]
         else:
             x = _evaluate(ms.evaluator, scaling.to_model_units(raw, s, law))[usable]
         choices[choice] = {"p_stable": cdf.p_stable(x), "n_valid": int(np.isfinite(x).sum())}
+    for s_ref in fixed["s"]:
+        values = _evaluate(ms.evaluator, scaling.to_model_units(raw, np.full(ms.nominal.size, s_ref), law))
+        x = values[usable]
+        p.append(cdf.p_stable(x))
+        n_valid.append(int(np.isfinite(x).sum()))
     return {"available": True, "quantity": sim.entry.get("quantity"), "q_model": sim.q_model,
-            "q_ref": [float(v) for v in grid], "s": [float(sim.q_model / v) for v in grid],
+            "q_ref": [float(v) for v in grid], "s": [float(v) for v in fixed["s"]],
             "p_stable": p, "n_valid": n_valid, "q_median": sim.q_median,
             "q_range": [float(q.min()), float(q.max())], "n_applications": int(usable.sum()),
             "choices": choices, "chosen": sim.choice,
             "method": "the nominal law of every usable application mapped with one factor s = q_model / q_ref "
                       "for each q_ref (log-spaced over the applications' own mean values, the median "
-                      "included); P(stable) over the applications valid at that q_ref"}
+                      "included), s the fixed point s = q_model(s) / q_ref (q_model with the law mapped by s); "
+                      "P(stable) over the applications valid at that q_ref"}
 
 
 def time_scale_sweep(ms, s: np.ndarray, frozen: np.ndarray | None = None,
