@@ -290,7 +290,7 @@ def mapped_operating_point(model, evaluator, q_ref, strict: bool = True) -> dict
     mechanics file, the reference value and why) where the fixed point is not found; else
     NaN there and the reason.
     """
-    law = model.law
+    law = _law_of(model)
     scalar = np.ndim(q_ref) == 0
     q_ref = np.atleast_1d(np.asarray(q_ref, dtype=np.float64))
     defaults = {k: np.full(q_ref.size, float(model.parameters[k])) for k in law.parameter_names}
@@ -331,6 +331,11 @@ def median_and_application_points(model, evaluator, q_median: float, q_apps) -> 
     s = np.full(q_apps.size, np.nan)
     s[ok] = fixed["s"][1:]
     return fixed, s
+
+
+def _law_of(model):
+    """The model's law: a symbolic model's sympy-free facts (``model.facts``), a matrix model's law."""
+    return model.facts if getattr(type(model), "facts", None) is not None else model.law
 
 
 class _FixedPoint:
