@@ -631,8 +631,9 @@ class FEStability:
                              for k, (lo, hi) in self.ranges.items()}},
             "failed_applications": len(self.failed),
             "similarity": ("a law with inputs is mapped from the tribometer with the scale factor of the model's "
-                           "operating point at its default parameters; each application is then evaluated at its "
-                           "own operating parameters, where the law's inputs (the [contact] values) follow them"
+                           "operating point at its default parameters, the law mapped by that factor (a fixed "
+                           "point); each application is then evaluated at its own operating parameters, where the "
+                           "law's inputs (the [contact] values) follow them"
                            if self.ranges and self.model.law.inputs else None),
             **self.report,
         }
