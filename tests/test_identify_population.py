@@ -317,7 +317,62 @@ def test_an_application_off_the_procedures_scale_is_flagged_and_does_not_break_t
                                  likelihood={"space": "coefficients", "estimate": est[i], "covariance": cov}))
     entry = pool_records(records, ("a", "b"), _Library())
     assert entry["available"] and entry["converged"] and np.isfinite(entry["log_likelihood"])
-    assert entry["n_applications"] == n - 1 and entry["n_left_out"] == 1
-    assert records[5].posterior is None and "not pooled" in records[5].reason
-    assert all(r.posterior is not None for k, r in enumerate(records) if k != 5)
+    # its estimate does not enter the population; the application is used with the population
+    # itself as its posterior (every parameter borrowed), never left out
+    assert entry["n_applications"] == n - 1 and entry["n_left_out"] == 0 and entry["n_borrowing"] == 1
+    assert "not pooled" in records[5].reason and "every parameter from the procedure's population" in records[5].reason
+    assert records[5].borrowed == ("a", "b") and 1.5 < records[5].params["a"] < 2.7
+    assert all(r.posterior is not None for r in records)
     np.testing.assert_allclose(entry["population"]["median"]["b"], 3.0, rtol=0.1)
+
+
+def _toy_records(rng, n=12, none=(3, 7)):
+    """A small procedure of one positive parameter ``a``: every application's estimate of
+    ln a with its own standard error, except ``none``, whose estimator determined nothing
+    (every estimate rejected: NaN values and covariance)."""
+    z = np.log(2.0) + 0.3 * rng.standard_normal(n)
+    se = rng.uniform(0.05, 0.2, n)
+    y = z + se * rng.standard_normal(n)
+    records = []
+    for i in range(n):
+        if i in none:
+            records.append(AppRecord("m", i + 1, "non-identifiable", "a rejected", params={"a": np.nan},
+                                     covariance=np.full((1, 1), np.nan)))
+        else:
+            a = float(np.exp(y[i]))
+            records.append(AppRecord("m", i + 1, "ok", "", params={"a": a}, covariance=np.array([[(a * se[i]) ** 2]])))
+    return records, y, se
+
+
+def test_an_application_that_determines_nothing_borrows_the_population_instead_of_being_left_out():
+    # before: such an application had no posterior, borrowed nothing, was left out of
+    # P(stable) (n_left_out 2) and its reason never said so
+    from modelgen.uq.pooled import ACCURACY_FLOOR
+
+    records, y, se = _toy_records(np.random.default_rng(11))
+    entry = pool_records(records, ("a",))
+    assert entry["available"] and entry["n_left_out"] == 0 and entry["n_borrowing"] == 2
+    # independent: the normal-normal empirical Bayes marginal likelihood maximised by brute force
+    keep = np.isfinite(y) & np.array([r.status == "ok" for r in records])
+    yk = y[keep]
+    sk2 = se[keep] ** 2 + (ACCURACY_FLOOR * np.median(np.exp(yk))) ** 2 / np.exp(2 * yk)   # floor, delta method
+    grid_t = np.linspace(0.01, 1.0, 2000) ** 2
+    def profile(t2):
+        w = 1.0 / (t2 + sk2)
+        m = np.sum(w * yk) / np.sum(w)
+        return m, -0.5 * np.sum(np.log(t2 + sk2) + w * (yk - m) ** 2)
+    ll = np.array([profile(t)[1] for t in grid_t])
+    t2 = grid_t[np.argmax(ll)]
+    m = profile(t2)[0]
+    for i in (3, 7):
+        rec = records[i]
+        assert rec.usable and rec.borrowed == ("a",) and "every parameter from the procedure's population" in rec.reason
+        # its posterior is the population itself: median exp(m), variance of ln a = tau^2
+        np.testing.assert_allclose(rec.params["a"], np.exp(m), rtol=2e-3)
+        np.testing.assert_allclose(rec.posterior["mean"][0], np.exp(m), rtol=2e-3)
+        np.testing.assert_allclose(rec.posterior["cov"][0, 0] / np.exp(2 * m), t2, rtol=0.02)
+    # an application with data: the precision-weighted combination of its own estimate and the population
+    k = 0
+    v = 1.0 / (1.0 / t2 + 1.0 / sk2[k])
+    np.testing.assert_allclose(np.log(records[k].posterior["mean"][0]), v * (m / t2 + yk[k] / sk2[k]), atol=2e-3)
+

@@ -253,17 +253,18 @@ def fit_population(estimates, covariances, names=None, log=None, max_iter: int =
                       _marginal_log_likelihood(y, Cz, obs, mean, cov))
 
 
-def posteriors(population: Population, estimates, covariances, borrow_all: bool = False) -> Posteriors:
+def posteriors(population: Population, estimates, covariances, borrow_all=False) -> Posteriors:
     """Every application's posterior under the population (module doc).
 
-    ``borrow_all``: applications that determine no component get the population itself
-    (otherwise they have no posterior, ``usable`` False)."""
+    ``borrow_all``: bool, or (n,) bool per application: applications that determine no
+    component get the population itself, ``N(mean, cov)`` (otherwise they have no
+    posterior, ``usable`` False)."""
     x = np.atleast_2d(np.asarray(estimates, dtype=np.float64))
     y, Cz = transform(x, covariances, population.log)
     obs = observed_components(y, Cz)
     A, b = _information(y, Cz, obs)
     mu, V = _posterior(A, b, population.mean, population.cov)
-    usable = obs.any(axis=1) | bool(borrow_all)
+    usable = obs.any(axis=1) | np.broadcast_to(np.asarray(borrow_all, dtype=bool), obs.shape[:1])
     mu[~usable] = np.nan
     V[~usable] = np.nan
     return Posteriors(mu, V, obs, usable)

@@ -122,12 +122,14 @@ def _mapped_covariance(to_params, mean, cov):
     return np.einsum("npk,nkl,nql->npq", J, cov, J)
 
 
-def _population_posteriors(x, C, enter, pooled, labels, log, known=None, executor=None):
+def _population_posteriors(x, C, enter, pooled, labels, log, known=None, executor=None, borrow=None):
     """The population of the ``pooled`` components (accuracy floor added to every entering
     application's covariance), its replicates on resamples of the applications, and every
     application's posterior under each: (population, replicates, posteriors, (mean (n, d),
     cov (n, d, d)) in the pooled space's natural units, [(mean, cov)] per replicate).
-    ``known``: a population of the pooled components taken as given (no fit, no replicates)."""
+    ``known``: a population of the pooled components taken as given (no fit, no replicates).
+    ``borrow`` (n,) bool: applications that get the population itself as their posterior
+    where their own data determine no component (None: none)."""
     from ..identify.population import fit_population, posteriors, replicate_populations, with_accuracy_floor
 
     j = np.flatnonzero(pooled)
@@ -144,6 +146,8 @@ def _population_posteriors(x, C, enter, pooled, labels, log, known=None, executo
         pop = fit_population(xj[enter], Cj[enter], [labels[k] for k in j], None if log is None else log[j])
         replicas = replicate_populations(xj[enter], Cj[enter], pop, N_REPLICATES, seed=0, executor=executor)
 
+    borrow = np.zeros(n, dtype=bool) if borrow is None else np.asarray(borrow, dtype=bool)
+
     def full(point, pcov):
         mean = np.where(enter[:, None], x, np.nan)
         mean[:, j] = point
@@ -151,9 +155,9 @@ def _population_posteriors(x, C, enter, pooled, labels, log, known=None, executo
         cov[np.ix_(np.arange(n), j, j)] = pcov
         return mean, cov
 
-    post = posteriors(pop, xj, Cj)
+    post = posteriors(pop, xj, Cj, borrow_all=borrow)
     own = full(*post.natural(pop.log))                    # in the pooled space
-    tasks = [(r, xj, Cj) for r in replicas]
+    tasks = [(r, xj, Cj, borrow) for r in replicas]
     natural = executor.map(_natural_posteriors, tasks, on_error=_natural_here) if executor is not None and tasks \
         else [_natural_posteriors(task) for task in tasks]
     return pop, replicas, post, own, [full(*pair) for pair in natural]
@@ -165,9 +169,9 @@ def _natural_posteriors(task: tuple) -> tuple:
     from ..identify.population import posteriors
     from ..runtime.blas import blas_threads
 
-    population, xj, Cj = task
+    population, xj, Cj, borrow = task
     with blas_threads(1):
-        return posteriors(population, xj, Cj).natural(population.log)
+        return posteriors(population, xj, Cj, borrow_all=borrow).natural(population.log)
 
 
 def _natural_here(task: tuple, exc: BaseException) -> tuple:
@@ -225,22 +229,30 @@ def _in_parameters(space: str, library, mean: np.ndarray, cov: np.ndarray):
         return to_params(point), _mapped_covariance(to_params, point, cov)
 
 
-def _borrow(rec, names: tuple, theta: np.ndarray) -> None:
+def _borrow(rec, names: tuple, theta: np.ndarray, own_data: bool = True) -> None:
     """Give a non-identifiable application its posterior point ``theta`` (p,) as parameters,
-    recording what it borrowed from the population and that it has no model-error band."""
+    recording what it borrowed from the population and that it has no model-error band.
+    ``own_data`` False: none of its estimates entered (none determined, or off the
+    procedure's scale): it borrows every parameter, its posterior is the population."""
     missing = tuple(k for k in names if not np.isfinite(rec.params.get(k, np.nan)))
+    if not own_data:
+        missing = tuple(names)
     rec.borrowed = missing or ("none",)
     rec.params = {k: float(v) for k, v in zip(names, theta)}
     rec.grid_params = None
-    rec.reason = (f"{rec.reason}; " if rec.reason else "") + (
-        f"{', '.join(missing) or 'the fit'} from the procedure's population (partial pooling), "
-        "no model-error band")
+    what = f"{', '.join(missing) or 'the fit'} from the procedure's population (partial pooling)"
+    if not own_data:
+        what = ("every parameter from the procedure's population (partial pooling: its own data determine none, "
+                "its posterior is the population)")
+    rec.reason = (f"{rec.reason}; " if rec.reason else "") + f"{what}, no model-error band"
 
 
-def _attach_posteriors(records: list, names: tuple, eligible: np.ndarray, space: str, own, params, replicates) -> int:
+def _attach_posteriors(records: list, names: tuple, eligible: np.ndarray, space: str, own, params, replicates,
+                       own_data=None) -> int:
     """Set ``posterior`` on every ``eligible`` application whose posterior is finite and let
     the non-identifiable ones borrow; ``own`` = (mean, cov) in ``space``, ``params`` = (theta,
-    theta_cov) in tribometer units, ``replicates`` = (mean, cov) per replicate or (None, None).
+    theta_cov) in tribometer units, ``replicates`` = (mean, cov) per replicate or (None, None);
+    ``own_data`` (n,) bool: some estimate of the application entered its posterior (None: all).
     Returns the number of applications that borrowed."""
     (full, full_cov), (theta, theta_cov), (rep_mean, rep_cov) = own, params, replicates
     n_borrowing = 0
@@ -252,7 +264,7 @@ def _attach_posteriors(records: list, names: tuple, eligible: np.ndarray, space:
         if rep_mean is not None and np.all(np.isfinite(rep_mean[i])) and np.all(np.isfinite(rep_cov[i])):
             rec.posterior["replicates"] = {"mean": rep_mean[i], "cov": rep_cov[i]}
         if rec.status == "non-identifiable":
-            _borrow(rec, names, theta[i])
+            _borrow(rec, names, theta[i], True if own_data is None else bool(own_data[i]))
             n_borrowing += 1
     return n_borrowing
 
@@ -282,7 +294,30 @@ def _flag_off_scale(records: list, enter: np.ndarray) -> None:
                 f"not pooled: its estimate is off the procedure's scale (more than {OFF_SCALE:g} times the median)")
 
 
+def _say_left_out(records: list, why: str) -> int:
+    """Say on every non-identifiable application that borrows nothing that it is left out of
+    every statistic over applications, and why; returns their number."""
+    n = 0
+    for rec in records:
+        if rec.status == "non-identifiable" and not rec.borrowed:
+            rec.reason = (f"{rec.reason}; " if rec.reason else "") + f"left out of P(stable): {why}"
+            n += 1
+    return n
+
+
 def pool_records(records: list, names: tuple, library=None, population=None, executor=None) -> dict:
+    """:func:`_pool_records`; every non-identifiable application it could not give a
+    posterior says so in its reason (``n_left_out``)."""
+    entry = _pool_records(records, names, library, population, executor)
+    why = ("its posterior under the population is not finite" if entry.get("available")
+           else f"nothing borrowed ({entry.get('reason')})")
+    left = _say_left_out(records, why)
+    if left or "n_left_out" in entry:
+        entry["n_left_out"] = left
+    return entry
+
+
+def _pool_records(records: list, names: tuple, library=None, population=None, executor=None) -> dict:
     """Fit the population of one model's applications and attach every posterior.
 
     ``records``: the model's :class:`~.tasks.AppRecord` list, modified in place:
@@ -313,16 +348,19 @@ def pool_records(records: list, names: tuple, library=None, population=None, exe
     if not pooled.any():
         return {"available": False, "reason": "fewer than two applications determine any parameter", **base}
     _flag_off_scale(records, enter)
+    # a non-identifiable application whose own estimates determine nothing (all rejected, or
+    # off the procedure's scale) gets the population itself: used, never dropped (docs/study.md)
+    borrow = np.array([r.status == "non-identifiable" for r in records])
     try:
         pop, replicas, post, own, rep = _population_posteriors(x, C, enter, pooled, labels, log, population,
-                                                               executor)
+                                                               executor, borrow)
     except (ValueError, np.linalg.LinAlgError) as exc:
         return {"available": False, "reason": f"population not estimable: {exc}", **base}
     if not (np.isfinite(pop.log_likelihood) and post.usable.any()):
         return {"available": False, "reason": "population not estimable: its likelihood is not finite", **base}
     theta, theta_cov = _in_parameters(space, library, *own)
-    n_borrowing = _attach_posteriors(records, names, enter & post.usable, space, own, (theta, theta_cov),
-                                     _stacked_replicates(rep))
+    n_borrowing = _attach_posteriors(records, names, (enter | borrow) & post.usable, space, own, (theta, theta_cov),
+                                     _stacked_replicates(rep), post.observed.any(axis=1))
     entry = {
         "available": True, **base, "space": space,
         "n_applications": int(pop.n_applications), "n_complete": int(pop.n_complete),
