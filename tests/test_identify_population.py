@@ -376,3 +376,65 @@ def test_an_application_that_determines_nothing_borrows_the_population_instead_o
     v = 1.0 / (1.0 / t2 + 1.0 / sk2[k])
     np.testing.assert_allclose(np.log(records[k].posterior["mean"][0]), v * (m / t2 + yk[k] / sk2[k]), atol=2e-3)
 
+
+def _crawling_procedure(seed=0, n=20, p=4, rank=2, miss=0.2):
+    """Estimates (n, p) of a population of rank 2 in 4 parameters with 20 % of the components
+    not determined: the maximum likelihood covariance is singular, where the EM crawls."""
+    rng = np.random.default_rng(seed)
+    B = rng.standard_normal((p, rank)) * 0.5
+    z = 1.0 + rng.standard_normal((n, rank)) @ B.T
+    se = 0.2 * rng.uniform(0.5, 1.5, (n, p))
+    y = z + se * rng.standard_normal((n, p))
+    C = np.array([np.diag(s ** 2) for s in se])
+    gone = rng.random((n, p)) < miss
+    y[gone] = np.nan
+    for i, j in zip(*np.nonzero(gone)):
+        C[i, j, :] = np.nan
+        C[i, :, j] = np.nan
+    return y, C
+
+
+def _marginal_ll_by_hand(y, C, mean, S):
+    total = 0.0
+    for yi, Ci in zip(y, C):
+        o = np.isfinite(yi)
+        M = S[np.ix_(o, o)] + Ci[np.ix_(o, o)]
+        r = yi[o] - mean[o]
+        total += -0.5 * (np.linalg.slogdet(M)[1] + r @ np.linalg.solve(M, r) + o.sum() * np.log(2 * np.pi))
+    return total
+
+
+def test_a_population_at_a_singular_covariance_converges_to_the_maximum_likelihood():
+    # before: the EM crawled towards the singular covariance and stopped at its 2000
+    # iterations unconverged (converged False, used silently by the study)
+    from scipy.optimize import minimize
+
+    y, C = _crawling_procedure()
+    pop = fit_population(y, C, log=[False] * 4)
+    assert pop.converged and "maximised directly" in pop.method and "rank 2 of 4" in pop.method
+    np.testing.assert_allclose(pop.log_likelihood, _marginal_ll_by_hand(y, C, pop.mean, pop.cov), atol=1e-9)
+    # independent: the marginal likelihood written out per application, maximised by BFGS with
+    # finite differences from the moments
+    tri = np.tril_indices(4)
+
+    def unpack(t):
+        L = np.zeros((4, 4))
+        L[tri] = t[4:]
+        return t[:4], L @ L.T
+
+    t0 = np.concatenate([np.nanmean(y, axis=0), np.linalg.cholesky(np.diag(np.nanvar(y, axis=0)))[tri]])
+    best = minimize(lambda t: -_marginal_ll_by_hand(y, C, *unpack(t)), t0, method="BFGS", options={"gtol": 1e-7})
+    assert abs(pop.log_likelihood - (-best.fun)) < 1e-4 and pop.log_likelihood >= -best.fun - 1e-6
+    m, S = unpack(best.x)
+    np.testing.assert_allclose(pop.mean, m, atol=2e-3)
+    np.testing.assert_allclose(np.sqrt(np.diag(pop.cov)), np.sqrt(np.diag(S)), atol=5e-3)
+
+
+def test_the_console_warns_when_the_population_did_not_converge_or_applications_are_left_out():
+    from modelgen.commands.run import _pooling_warnings
+
+    assert _pooling_warnings({"available": True, "converged": True, "n_left_out": 0}) == []
+    lines = _pooling_warnings({"available": True, "converged": False, "iterations": 2002, "n_left_out": 2,
+                               "convergence": "its direct maximisation failed"})
+    assert lines[0].startswith("warning: 2 non-identifiable applications left out of P(stable)")
+    assert lines[1].startswith("warning: the population's fit did not converge (2002 EM iterations; its direct")

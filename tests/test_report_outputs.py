@@ -382,3 +382,25 @@ def test_the_report_template_is_compiled_once_per_cache(tmp_path, monkeypatch):
         fresh = html.environment().get_template("report.html.j2")
         assert fresh.root_render_func.__code__.co_code == first.root_render_func.__code__.co_code
         assert entries[0].read_bytes() == good          # written again
+
+
+def test_the_report_warns_of_an_unconverged_population_and_of_left_out_applications(result):
+    """A population whose EM stopped unconverged (2001 iterations on a 20-application
+    procedure) was used for P(stable | data) and the borrowed parameters with only
+    ``converged: false`` in summary.json; non-identifiable applications left out of
+    P(stable) were not mentioned."""
+    import copy
+
+    from modelgen.report.html import render
+
+    summary = copy.deepcopy(result.summary)
+    pool = {"available": True, "n_borrowing": 3, "n_left_out": 2, "converged": False, "iterations": 2001,
+            "convergence": "its direct maximisation failed", "p_stable": {"expected": 0.9, "sd": 0.05}}
+    summary["results"]["m_ostermeyer"]["pooling"] = pool
+    text = _text(render(summary, [], {}, {n: n for n in summary["results"]}))
+    assert "2 non-identifiable applications left out of P(stable)" in text
+    assert ("The population's fit did not converge (2001 EM iterations; its direct maximisation failed): the pooled "
+            "numbers (P(stable | data), the borrowed parameters) rest on an unconverged population") in text
+    pool.update(converged=True, n_left_out=0)
+    text = _text(render(summary, [], {}, {n: n for n in summary["results"]}))
+    assert "did not converge" not in text and "left out of P(stable)" not in text

@@ -215,6 +215,8 @@ def _echo_results(summary: dict, out_dir, seconds: float) -> None:
                        f"{100 * ci['level']:.0f} % CI {ci['lo']:.4f}..{ci['hi']:.4f} "
                        f"({ci['from']}; bootstrap block {r['bootstrap']['block_length']:g}, {_sequence_note(ci)}), "
                        f"{count(r['n_applications'], 'application')}, {r['n_failed']} excluded{_reduced_note(r)}")
+        for line in _pooling_warnings(r.get("pooling") or {}):
+            click.echo(f"{name}: {line}")
         given_data = r.get("pooling", {}).get("p_stable")
         if given_data and given_data.get("expected") is not None and "lo" in given_data:
             click.echo(f"{name}: P(stable | data) = {given_data['expected']:.4f}, "
@@ -236,6 +238,21 @@ def _echo_results(summary: dict, out_dir, seconds: float) -> None:
         click.echo("data: the built-in synthetic procedure (demonstration numbers, not a measurement; "
                    "give yours with --data)")
     click.echo(f"report: {out_dir}/report.html  ({seconds:.1f} s)")
+
+
+def _pooling_warnings(pool: dict) -> list[str]:
+    """The console's warnings on the partial pooling: non-identifiable applications left out
+    of P(stable), and a population whose fit did not converge (its numbers marked)."""
+    lines = []
+    if pool.get("n_left_out"):
+        lines.append(f"warning: {count(pool['n_left_out'], 'non-identifiable application')} left out of "
+                     f"P(stable) ({pool.get('reason') or 'no finite posterior under the population'}; "
+                     "see their reasons)")
+    if pool.get("available") and pool.get("converged") is False:
+        lines.append(f"warning: the population's fit did not converge ({pool.get('iterations')} EM iterations"
+                     + (f"; {pool['convergence']}" if pool.get("convergence") else "")
+                     + "): P(stable | data) and the borrowed parameters rest on it")
+    return lines
 
 
 def _reduced_note(r: dict) -> str:

@@ -68,6 +68,9 @@ class Population:
     iterations: int
     converged: bool
     log_likelihood: float
+    #: how the maximum was reached: "EM", or the sentence of :func:`_polish` where the EM
+    #: stopped unconverged and the marginal likelihood was maximised directly
+    method: str = "EM"
 
     def median(self) -> dict:
         """Population median (log components) or mean of every parameter, natural units."""
@@ -182,6 +185,75 @@ def _marginal_log_likelihood(y, Cz, obs, mean, cov) -> float:
     return total
 
 
+def _marginal_gradient(y, Cz, obs, mean, cov):
+    """The marginal log-likelihood, its gradient in ``mean`` (p,) and in ``cov`` (p, p)
+    (symmetric: d ll = g_m . dm + tr(G dS))."""
+    p = mean.size
+    gm, G, total = np.zeros(p), np.zeros((p, p)), 0.0
+    for pattern in np.unique(obs, axis=0):
+        idx = np.flatnonzero(pattern)
+        if not idx.size:
+            continue
+        rows = np.flatnonzero(np.all(obs == pattern, axis=1))
+        M = cov[np.ix_(idx, idx)][None] + Cz[np.ix_(rows, idx, idx)]
+        r = y[np.ix_(rows, idx)] - mean[idx][None]
+        Mi = np.linalg.inv(M)
+        a = np.einsum("kij,kj->ki", Mi, r)
+        total += float(np.sum(-0.5 * (np.linalg.slogdet(M)[1] + np.einsum("ki,ki->k", r, a)
+                                      + idx.size * np.log(2 * np.pi))))
+        gm[idx] += a.sum(axis=0)
+        G[np.ix_(idx, idx)] += 0.5 * (np.einsum("ki,kj->ij", a, a) - Mi.sum(axis=0))
+    return total, gm, G
+
+
+#: gradient (per standardised parameter) below which the direct maximisation has converged
+_POLISH_GTOL = 1e-6
+
+
+def _polish(y, Cz, obs, mean, cov, floor):
+    """Where the EM stops unconverged — it crawls (sublinearly) when the maximum lies where
+    the population covariance is singular, some combination of the parameters not varying
+    between applications — the marginal likelihood maximised directly from the EM's point:
+    BFGS with the analytic gradient over the mean and the Cholesky factor ``L`` of the
+    covariance (``S = D L Lᵀ D``, ``D`` the EM's standard deviations), where a singular
+    ``S`` is an ordinary point, not an edge. Returns (mean, cov, converged, sentence)."""
+    from scipy.optimize import minimize
+
+    p = mean.size
+    tri = np.tril_indices(p)
+    sd = np.sqrt(np.diag(cov))
+    D = np.diag(sd)
+
+    def unpack(t):
+        L = np.zeros((p, p))
+        L[tri] = t[p:]
+        return t[:p] * sd, D @ L @ L.T @ D, L
+
+    def objective(t):
+        m, S, L = unpack(t)
+        ll, gm, G = _marginal_gradient(y, Cz, obs, m, S + np.diag(floor))
+        return -ll, -np.concatenate([gm * sd, (2 * D @ G @ D @ L)[tri]])
+
+    start = _marginal_log_likelihood(y, Cz, obs, mean, cov)
+    try:
+        L0 = np.linalg.cholesky(cov / np.outer(sd, sd))
+        res = minimize(objective, np.concatenate([mean / sd, L0[tri]]), jac=True, method="BFGS",
+                       options={"gtol": _POLISH_GTOL, "maxiter": 2000})
+    except (np.linalg.LinAlgError, ValueError):
+        return mean, cov, False, "its direct maximisation failed"
+    m, S, _ = unpack(res.x)
+    S = 0.5 * (S + S.T) + np.diag(floor)
+    ll = _marginal_log_likelihood(y, Cz, obs, m, S)
+    if not (np.isfinite(ll) and ll >= start):
+        return mean, cov, False, "its direct maximisation did not improve on it"
+    ok = bool(np.max(np.abs(res.jac)) < _POLISH_GTOL * 10)
+    rank = int(np.sum(np.linalg.eigvalsh(S / np.outer(np.sqrt(np.diag(S)), np.sqrt(np.diag(S)))) > 1e-6))
+    return m, S, ok, (f"the EM crawled; the marginal likelihood maximised directly (BFGS on the covariance's "
+                      f"Cholesky factor, {res.nit} steps): +{ll - start:.3g} in log-likelihood, largest gradient "
+                      f"{np.max(np.abs(res.jac)):.1g}, " + ("converged" if ok else "not converged")
+                      + f"; the population covariance has rank {rank} of {p}")
+
+
 def fit_population(estimates, covariances, names=None, log=None, max_iter: int = 2000,
                    tol: float = 1e-7, start: tuple | None = None) -> Population:
     """Population mean and covariance (transformed space) by EM on the random-effects model.
@@ -248,9 +320,12 @@ def fit_population(estimates, covariances, names=None, log=None, max_iter: int =
             converged = True
             break
         loglik = new_loglik
+    method = "EM"
+    if not converged:
+        mean, cov, converged, method = _polish(y, Cz, obs, mean, cov, floor)
     complete = int(np.sum(np.all(obs, axis=1)))
     return Population(names, log, mean, cov, int(np.sum(obs.any(axis=1))), complete, it, converged,
-                      _marginal_log_likelihood(y, Cz, obs, mean, cov))
+                      _marginal_log_likelihood(y, Cz, obs, mean, cov), method)
 
 
 def posteriors(population: Population, estimates, covariances, borrow_all=False) -> Posteriors:

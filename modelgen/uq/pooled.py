@@ -370,6 +370,11 @@ def _pool_records(records: list, names: tuple, library=None, population=None, ex
         "log_likelihood": float(pop.log_likelihood),
         "accuracy_floor": ACCURACY_FLOOR, "n_population_replicates": len(replicas),
     }
+    if pop.method != "EM":          # the EM stopped unconverged: how the maximum was reached
+        entry["convergence"] = pop.method
+    unconverged = sum(not r.converged for r in replicas)
+    if unconverged:
+        entry["n_replicates_unconverged"] = int(unconverged)
     if population is not None:      # given, not fitted: say so beside the method
         entry["population_known"] = True
     centre = _population_centre(records, names, theta)
