@@ -317,7 +317,124 @@ def test_an_application_off_the_procedures_scale_is_flagged_and_does_not_break_t
                                  likelihood={"space": "coefficients", "estimate": est[i], "covariance": cov}))
     entry = pool_records(records, ("a", "b"), _Library())
     assert entry["available"] and entry["converged"] and np.isfinite(entry["log_likelihood"])
-    assert entry["n_applications"] == n - 1 and entry["n_left_out"] == 1
-    assert records[5].posterior is None and "not pooled" in records[5].reason
-    assert all(r.posterior is not None for k, r in enumerate(records) if k != 5)
+    # its estimate does not enter the population; the application is used with the population
+    # itself as its posterior (every parameter borrowed), never left out
+    assert entry["n_applications"] == n - 1 and entry["n_left_out"] == 0 and entry["n_borrowing"] == 1
+    assert "not pooled" in records[5].reason and "every parameter from the procedure's population" in records[5].reason
+    assert records[5].borrowed == ("a", "b") and 1.5 < records[5].params["a"] < 2.7
+    assert all(r.posterior is not None for r in records)
     np.testing.assert_allclose(entry["population"]["median"]["b"], 3.0, rtol=0.1)
+
+
+def _toy_records(rng, n=12, none=(3, 7)):
+    """A small procedure of one positive parameter ``a``: every application's estimate of
+    ln a with its own standard error, except ``none``, whose estimator determined nothing
+    (every estimate rejected: NaN values and covariance)."""
+    z = np.log(2.0) + 0.3 * rng.standard_normal(n)
+    se = rng.uniform(0.05, 0.2, n)
+    y = z + se * rng.standard_normal(n)
+    records = []
+    for i in range(n):
+        if i in none:
+            records.append(AppRecord("m", i + 1, "non-identifiable", "a rejected", params={"a": np.nan},
+                                     covariance=np.full((1, 1), np.nan)))
+        else:
+            a = float(np.exp(y[i]))
+            records.append(AppRecord("m", i + 1, "ok", "", params={"a": a}, covariance=np.array([[(a * se[i]) ** 2]])))
+    return records, y, se
+
+
+def test_an_application_that_determines_nothing_borrows_the_population_instead_of_being_left_out():
+    # before: such an application had no posterior, borrowed nothing, was left out of
+    # P(stable) (n_left_out 2) and its reason never said so
+    from modelgen.uq.pooled import ACCURACY_FLOOR
+
+    records, y, se = _toy_records(np.random.default_rng(11))
+    entry = pool_records(records, ("a",))
+    assert entry["available"] and entry["n_left_out"] == 0 and entry["n_borrowing"] == 2
+    # independent: the normal-normal empirical Bayes marginal likelihood maximised by brute force
+    keep = np.isfinite(y) & np.array([r.status == "ok" for r in records])
+    yk = y[keep]
+    sk2 = se[keep] ** 2 + (ACCURACY_FLOOR * np.median(np.exp(yk))) ** 2 / np.exp(2 * yk)   # floor, delta method
+    grid_t = np.linspace(0.01, 1.0, 2000) ** 2
+    def profile(t2):
+        w = 1.0 / (t2 + sk2)
+        m = np.sum(w * yk) / np.sum(w)
+        return m, -0.5 * np.sum(np.log(t2 + sk2) + w * (yk - m) ** 2)
+    ll = np.array([profile(t)[1] for t in grid_t])
+    t2 = grid_t[np.argmax(ll)]
+    m = profile(t2)[0]
+    for i in (3, 7):
+        rec = records[i]
+        assert rec.usable and rec.borrowed == ("a",) and "every parameter from the procedure's population" in rec.reason
+        # its posterior is the population itself: median exp(m), variance of ln a = tau^2
+        np.testing.assert_allclose(rec.params["a"], np.exp(m), rtol=2e-3)
+        np.testing.assert_allclose(rec.posterior["mean"][0], np.exp(m), rtol=2e-3)
+        np.testing.assert_allclose(rec.posterior["cov"][0, 0] / np.exp(2 * m), t2, rtol=0.02)
+    # an application with data: the precision-weighted combination of its own estimate and the population
+    k = 0
+    v = 1.0 / (1.0 / t2 + 1.0 / sk2[k])
+    np.testing.assert_allclose(np.log(records[k].posterior["mean"][0]), v * (m / t2 + yk[k] / sk2[k]), atol=2e-3)
+
+
+def _crawling_procedure(seed=0, n=20, p=4, rank=2, miss=0.2):
+    """Estimates (n, p) of a population of rank 2 in 4 parameters with 20 % of the components
+    not determined: the maximum likelihood covariance is singular, where the EM crawls."""
+    rng = np.random.default_rng(seed)
+    B = rng.standard_normal((p, rank)) * 0.5
+    z = 1.0 + rng.standard_normal((n, rank)) @ B.T
+    se = 0.2 * rng.uniform(0.5, 1.5, (n, p))
+    y = z + se * rng.standard_normal((n, p))
+    C = np.array([np.diag(s ** 2) for s in se])
+    gone = rng.random((n, p)) < miss
+    y[gone] = np.nan
+    for i, j in zip(*np.nonzero(gone)):
+        C[i, j, :] = np.nan
+        C[i, :, j] = np.nan
+    return y, C
+
+
+def _marginal_ll_by_hand(y, C, mean, S):
+    total = 0.0
+    for yi, Ci in zip(y, C):
+        o = np.isfinite(yi)
+        M = S[np.ix_(o, o)] + Ci[np.ix_(o, o)]
+        r = yi[o] - mean[o]
+        total += -0.5 * (np.linalg.slogdet(M)[1] + r @ np.linalg.solve(M, r) + o.sum() * np.log(2 * np.pi))
+    return total
+
+
+def test_a_population_at_a_singular_covariance_converges_to_the_maximum_likelihood():
+    # before: the EM crawled towards the singular covariance and stopped at its 2000
+    # iterations unconverged (converged False, used silently by the study)
+    from scipy.optimize import minimize
+
+    y, C = _crawling_procedure()
+    pop = fit_population(y, C, log=[False] * 4)
+    assert pop.converged and "maximised directly" in pop.method and "rank 2 of 4" in pop.method
+    np.testing.assert_allclose(pop.log_likelihood, _marginal_ll_by_hand(y, C, pop.mean, pop.cov), atol=1e-9)
+    # independent: the marginal likelihood written out per application, maximised by BFGS with
+    # finite differences from the moments
+    tri = np.tril_indices(4)
+
+    def unpack(t):
+        L = np.zeros((4, 4))
+        L[tri] = t[4:]
+        return t[:4], L @ L.T
+
+    t0 = np.concatenate([np.nanmean(y, axis=0), np.linalg.cholesky(np.diag(np.nanvar(y, axis=0)))[tri]])
+    best = minimize(lambda t: -_marginal_ll_by_hand(y, C, *unpack(t)), t0, method="BFGS", options={"gtol": 1e-7})
+    assert abs(pop.log_likelihood - (-best.fun)) < 1e-4 and pop.log_likelihood >= -best.fun - 1e-6
+    m, S = unpack(best.x)
+    np.testing.assert_allclose(pop.mean, m, atol=2e-3)
+    np.testing.assert_allclose(np.sqrt(np.diag(pop.cov)), np.sqrt(np.diag(S)), atol=5e-3)
+
+
+def test_the_console_warns_when_the_population_did_not_converge_or_applications_are_left_out():
+    from modelgen.commands.run import _pooling_warnings
+
+    assert _pooling_warnings({"available": True, "converged": True, "n_left_out": 0}) == []
+    lines = _pooling_warnings({"available": True, "converged": False, "iterations": 2002, "n_left_out": 2,
+                               "convergence": "its direct maximisation failed"})
+    assert lines[0].startswith("warning: 2 non-identifiable applications left out of P(stable)")
+    assert lines[1].startswith("warning: the population's fit did not converge (2002 EM iterations; its direct")
