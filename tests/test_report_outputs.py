@@ -231,7 +231,7 @@ def test_monte_carlo_gives_an_exact_interval_and_its_valid_draws(result, monkeyp
     assert draws.size <= study.MC_CHUNK      # one task
     monkeypatch.setattr(study, "mc_chunk", lambda task: draws)
     ms = copy.copy(result.models["m_coulomb"])
-    mc = study._monte_carlo(ms, study.StudyOptions(mc=draws.size, seed=1), Executor(), 0, Stages(quiet=True), None)
+    mc = study._monte_carlo(ms, study.StudyOptions(mc=draws.size, seed=1), Executor(), Stages(quiet=True), None)
     assert mc["p_stable"] == p and mc["n_valid"] == n_valid
     assert mc["lo"] == pytest.approx(0.025 ** (1 / n_valid), rel=1e-12) and mc["lo"] < lo_below and mc["hi"] == 1.0
     summary = copy.deepcopy(result.summary)
