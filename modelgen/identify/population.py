@@ -170,15 +170,21 @@ class _EMStep:
         return new_mean, 0.5 * (new_cov + new_cov.T) + np.diag(self.floor)
 
 
-def _marginal_log_likelihood(y, Cz, obs, mean, cov) -> float:
-    total = 0.0
+def _by_pattern(y, Cz, obs, mean, cov):
+    """Per pattern of observed components (applications that observe the same ones): its
+    components ``idx``, the marginal covariances ``M`` (k, q, q) of its applications'
+    estimates and their residuals ``r`` (k, q) from the population mean."""
     for pattern in np.unique(obs, axis=0):
         idx = np.flatnonzero(pattern)
         if not idx.size:
             continue
         rows = np.flatnonzero(np.all(obs == pattern, axis=1))
-        M = cov[np.ix_(idx, idx)][None] + Cz[np.ix_(rows, idx, idx)]
-        r = y[np.ix_(rows, idx)] - mean[idx][None]
+        yield idx, cov[np.ix_(idx, idx)][None] + Cz[np.ix_(rows, idx, idx)], y[np.ix_(rows, idx)] - mean[idx][None]
+
+
+def _marginal_log_likelihood(y, Cz, obs, mean, cov) -> float:
+    total = 0.0
+    for idx, M, r in _by_pattern(y, Cz, obs, mean, cov):
         sign, logdet = np.linalg.slogdet(M)
         quad = np.einsum("ki,ki->k", r, np.linalg.solve(M, r[:, :, None])[:, :, 0])
         total += float(np.sum(-0.5 * (logdet + quad + idx.size * np.log(2 * np.pi))))
@@ -190,13 +196,7 @@ def _marginal_gradient(y, Cz, obs, mean, cov):
     (symmetric: d ll = g_m . dm + tr(G dS))."""
     p = mean.size
     gm, G, total = np.zeros(p), np.zeros((p, p)), 0.0
-    for pattern in np.unique(obs, axis=0):
-        idx = np.flatnonzero(pattern)
-        if not idx.size:
-            continue
-        rows = np.flatnonzero(np.all(obs == pattern, axis=1))
-        M = cov[np.ix_(idx, idx)][None] + Cz[np.ix_(rows, idx, idx)]
-        r = y[np.ix_(rows, idx)] - mean[idx][None]
+    for idx, M, r in _by_pattern(y, Cz, obs, mean, cov):
         Mi = np.linalg.inv(M)
         a = np.einsum("kij,kj->ki", Mi, r)
         total += float(np.sum(-0.5 * (np.linalg.slogdet(M)[1] + np.einsum("ki,ki->k", r, a)
