@@ -1,6 +1,6 @@
 """Loading a model: ``modelgen.load_model(name_or_path) -> Model``.
 
-Two implementations share one protocol (``kind``, ``load(path)``, ``source_files``,
+Two implementations share one protocol (``kind``, ``load(path)``, ``source_files``, ``content_hash``,
 ``name``, ``title``, ``path``, ``spec``, ``parameters``, ``parameter_info``, ``law``,
 ``evaluator``): :class:`Model` for equation mechanics and
 :class:`modelgen.fe.model.FEModel` for matrix mechanics. :func:`load_model` is the one
@@ -72,6 +72,11 @@ class Model:
     def source_files(self) -> tuple[Path, ...]:
         """Every file the model was read from: the composed model file, its mechanics and law files."""
         return tuple(Path(f) for f in self.spec.files)
+
+    @property
+    def content_hash(self) -> str:
+        """sha256 hex over the bytes of :attr:`source_files` (length-prefixed, in order): the spec's hash."""
+        return self.spec.hash
 
     @property
     def symbolic(self):

@@ -46,6 +46,7 @@ class FEModel:
         #: reads the files; a workspace replaces it by its own (:class:`modelgen.workspace.Loader`), which
         #: reads them once per worker process
         self.loader = load_fe_model
+        self._content_hash = None
 
     def __repr__(self) -> str:
         return f"FEModel({self.name!r}, {self.path}, n={self.system.n})"
@@ -60,6 +61,16 @@ class FEModel:
         matrices = sorted({(base / split_reference(str(ref))[0]).expanduser()
                            for ref in self.spec.mechanics.matrices.values()})
         return (*(Path(f) for f in self.spec.files), *matrices)
+
+    @property
+    def content_hash(self) -> str:
+        """sha256 hex over the bytes of :attr:`source_files` (length-prefixed, in order), the
+        matrix files included (read once per model)."""
+        if self._content_hash is None:
+            from ..symbolic.spec import spec_hash
+
+            self._content_hash = spec_hash(self.source_files)
+        return self._content_hash
 
     @property
     def law(self):

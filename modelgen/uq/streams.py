@@ -28,26 +28,14 @@ can change either.
 
 from __future__ import annotations
 
-import hashlib
-from pathlib import Path
-
 #: how many 32-bit words of the content hash enter a seed (128 bits)
 KEY_WORDS = 4
 
 
 def model_key(model) -> tuple[int, ...]:
-    """Four 32-bit words (ints) of sha256 over the bytes of ``model``'s ``source_files``
-    (length-prefixed, in order; a file that cannot be read counts as empty). See the
-    module doc for why the content and not the name."""
-    digest = hashlib.sha256()
-    for path in getattr(model, "source_files", ()):
-        try:
-            data = Path(path).read_bytes()
-        except OSError:
-            data = b""
-        digest.update(len(data).to_bytes(8, "little"))
-        digest.update(data)
-    raw = digest.digest()
+    """Four 32-bit words (ints) of the model's ``content_hash`` (sha256 over the bytes of its
+    ``source_files``). See the module doc for why the content and not the name."""
+    raw = bytes.fromhex(model.content_hash)
     return tuple(int.from_bytes(raw[4 * k:4 * k + 4], "little") for k in range(KEY_WORDS))
 
 
