@@ -398,11 +398,9 @@ def replicate_populations(estimates, covariances, population: Population, n_repl
     fixed = (population.names, population.log, max_iter, tol, (population.mean, population.cov))
     tasks = [(x[rows], C[rows], *fixed) for rows in (rng.integers(0, x.shape[0], x.shape[0])
                                                      for _ in range(int(n_replicates)))]
-    if executor is None:
-        refits = [_replicate(task) for task in tasks]
-    else:
-        refits = executor.map(_replicate, tasks, on_error=_replicate_here)
-    return [r for r in refits if r is not None]
+    from ..runtime.executor import map_or_here
+
+    return [r for r in map_or_here(executor, _replicate, tasks) if r is not None]
 
 
 def _replicate(task: tuple) -> Population | None:
@@ -416,11 +414,6 @@ def _replicate(task: tuple) -> Population | None:
             return fit_population(x, C, names, log, max_iter=max_iter, tol=tol, start=start)
         except (ValueError, np.linalg.LinAlgError):
             return None
-
-
-def _replicate_here(task: tuple, exc: BaseException) -> Population | None:
-    """A replicate whose worker failed: fitted in this process (the same numbers)."""
-    return _replicate(task)
 
 
 def share_given_data(p, draws: int | None = None) -> dict:

@@ -298,3 +298,12 @@ def make_executor(workers: int | None = None, scheduler: str | None = None, time
     if workers and int(workers) > 1:
         return ProcessExecutor(int(workers))
     return Executor()
+
+
+def map_or_here(executor: Executor | None, fn: Callable[[Any], Any], tasks: list) -> list:
+    """``[fn(task) for task in tasks]`` over ``executor`` (None, or no tasks: in this
+    process); a task whose worker failed runs again here, so the results are the same
+    wherever each ran (``fn`` must give the same numbers in any process)."""
+    if executor is None or not tasks:
+        return [fn(task) for task in tasks]
+    return executor.map(fn, tasks, on_error=lambda task, exc: fn(task))

@@ -131,6 +131,7 @@ def _population_posteriors(x, C, enter, pooled, labels, log, known=None, executo
     ``borrow`` (n,) bool: applications that get the population itself as their posterior
     where their own data determine no component (None: none)."""
     from ..identify.population import fit_population, posteriors, replicate_populations, with_accuracy_floor
+    from ..runtime.executor import map_or_here
 
     j = np.flatnonzero(pooled)
     n = x.shape[0]
@@ -158,8 +159,7 @@ def _population_posteriors(x, C, enter, pooled, labels, log, known=None, executo
     post = posteriors(pop, xj, Cj, borrow_all=borrow)
     own = full(*post.natural(pop.log))                    # in the pooled space
     tasks = [(r, xj, Cj, borrow) for r in replicas]
-    natural = executor.map(_natural_posteriors, tasks, on_error=_natural_here) if executor is not None and tasks \
-        else [_natural_posteriors(task) for task in tasks]
+    natural = map_or_here(executor, _natural_posteriors, tasks)
     return pop, replicas, post, own, [full(*pair) for pair in natural]
 
 
@@ -172,11 +172,6 @@ def _natural_posteriors(task: tuple) -> tuple:
     population, xj, Cj, borrow = task
     with blas_threads(1):
         return posteriors(population, xj, Cj, borrow_all=borrow).natural(population.log)
-
-
-def _natural_here(task: tuple, exc: BaseException) -> tuple:
-    """:func:`_natural_posteriors` in this process where its worker failed (the same numbers)."""
-    return _natural_posteriors(task)
 
 
 def _pooling_space(records: list, names: tuple, library):
