@@ -229,16 +229,13 @@ def _borrow(rec, names: tuple, theta: np.ndarray, own_data: bool = True) -> None
     recording what it borrowed from the population and that it has no model-error band.
     ``own_data`` False: none of its estimates entered (none determined, or off the
     procedure's scale): it borrows every parameter, its posterior is the population."""
-    missing = tuple(k for k in names if not np.isfinite(rec.params.get(k, np.nan)))
-    if not own_data:
-        missing = tuple(names)
+    missing = tuple(k for k in names if not own_data or not np.isfinite(rec.params.get(k, np.nan)))
     rec.borrowed = missing or ("none",)
     rec.params = {k: float(v) for k, v in zip(names, theta)}
     rec.grid_params = None
-    what = f"{', '.join(missing) or 'the fit'} from the procedure's population (partial pooling)"
-    if not own_data:
-        what = ("every parameter from the procedure's population (partial pooling: its own data determine none, "
-                "its posterior is the population)")
+    what = (f"{', '.join(missing) or 'the fit'} from the procedure's population (partial pooling)" if own_data else
+            "every parameter from the procedure's population (partial pooling: its own data determine none, "
+            "its posterior is the population)")
     rec.reason = (f"{rec.reason}; " if rec.reason else "") + f"{what}, no model-error band"
 
 
