@@ -300,13 +300,10 @@ def mapped_operating_point(model, evaluator, q_ref, strict: bool = True) -> dict
         k = int(np.flatnonzero(state.reason != "")[0])
         raise UserError(f"no operating point of {model.name!r} under the similarity map at q_ref = {q_ref[k]:.6g}: "
                         f"{state.reason[k]}", source=str(model.spec.mechanics.path))
-    out = {"s": state.s, "q": state.q, "inputs": state.inputs, "iterations": state.iterations,
-           "reason": state.reason, "q_ref": q_ref, "unmapped": state.unmapped}
-    if scalar:
-        out = {"s": float(state.s[0]), "q": float(state.q[0]), "iterations": state.iterations,
-               "inputs": {k: float(v[0]) for k, v in state.inputs.items()}, "reason": str(state.reason[0]),
-               "q_ref": float(q_ref[0]), "unmapped": state.unmapped}
-    return out
+    first = (lambda v: v[0]) if scalar else (lambda v: v)    # noqa: E731 - a scalar q_ref: its one value
+    return {"s": first(state.s), "q": first(state.q), "inputs": {k: first(v) for k, v in state.inputs.items()},
+            "iterations": state.iterations, "reason": first(state.reason), "q_ref": first(q_ref),
+            "unmapped": state.unmapped}
 
 
 def median_and_application_points(model, evaluator, q_median: float, q_apps) -> tuple[dict, np.ndarray]:
