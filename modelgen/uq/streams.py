@@ -28,14 +28,17 @@ can change either.
 
 from __future__ import annotations
 
+import hashlib
+
 #: how many 32-bit words of the content hash enter a seed (128 bits)
 KEY_WORDS = 4
 
 
 def model_key(model) -> tuple[int, ...]:
     """Four 32-bit words (ints) of the model's ``content_hash`` (sha256 over the bytes of its
-    ``source_files``). See the module doc for why the content and not the name."""
-    raw = bytes.fromhex(model.content_hash)
+    ``source_files``; an object without files, the hash of no bytes). See the module doc for
+    why the content and not the name."""
+    raw = bytes.fromhex(getattr(model, "content_hash", None) or hashlib.sha256().hexdigest())
     return tuple(int.from_bytes(raw[4 * k:4 * k + 4], "little") for k in range(KEY_WORDS))
 
 
