@@ -130,8 +130,12 @@ def _oracle(ms, before: list, metadata: dict, seed: int, stable: np.ndarray) -> 
     records = copy.deepcopy(before)
     names = tuple(ms.parameter_names)
     library = getattr(ms.prepared, "library", None)
-    space = pooled._pooling_space(records, names, library)[0]
-    entry = pooled.pool_records(records, names, library, _generator_population(metadata, names, space, library))
+    from modelgen.identify import admissible
+
+    bounds = admissible.bounds(ms.model.law)
+    space = pooled._pooling_space(records, names, library, bounds)[0]
+    entry = pooled.pool_records(records, names, library, _generator_population(metadata, names, space, library),
+                                bounds=bounds)
     if not entry.get("available"):
         return {"oracle": float("nan"), "oracle_sd": float("nan")}
     study = copy.copy(ms)

@@ -438,3 +438,126 @@ def test_the_console_warns_when_the_population_did_not_converge_or_applications_
                                "convergence": "its direct maximisation failed"})
     assert lines[0].startswith("warning: 2 non-identifiable applications left out of P(stable)")
     assert lines[1].startswith("warning: the population's fit did not converge (2002 EM iterations; its direct")
+
+
+def _inadmissible_procedure(seed=21, n=40):
+    """Applications of two positive parameters (a, b): ``ok`` ones with their estimate of
+    (ln a, ln b) and its own standard errors, and one (index 0) whose fit is outside the
+    law's admissible region (b < 0, its a inside), ``inadmissible`` as the identification
+    leaves it."""
+    rng = np.random.default_rng(seed)
+    z = np.column_stack([np.log(2.0) + 0.2 * rng.standard_normal(n), np.log(3.0) + 0.3 * rng.standard_normal(n)])
+    z[:, 1] += 0.5 * (z[:, 0] - np.log(2.0))                       # correlated: a tells about b
+    se = rng.uniform(0.05, 0.15, (n, 2))
+    y = z + se * rng.standard_normal((n, 2))
+    records = []
+    for i in range(n):
+        x = np.exp(y[i])
+        cov = np.diag((x * se[i]) ** 2)
+        if i == 0:
+            records.append(AppRecord("m", 1, "inadmissible", "outside the law's admissible region: b = -41 < 0",
+                                     params={"a": float(x[0]), "b": -41.0}, covariance=cov))
+        else:
+            records.append(AppRecord("m", i + 1, "ok", "", params={"a": float(x[0]), "b": float(x[1])},
+                                     covariance=cov))
+    return records, y, se
+
+
+def _eb_by_hand(y, var, obs):
+    """Normal-normal empirical Bayes written out: the marginal likelihood of the estimates
+    ``y`` (n, 2) with variances ``var`` (n, 2) on the observed components ``obs`` (n, 2),
+    y_i ~ N(P_i m, P_i S P_iᵀ + diag(var_i)), maximised over m and the Cholesky factor of S."""
+    from scipy.optimize import minimize
+
+    def unpack(t):
+        L = np.array([[t[2], 0.0], [t[3], t[4]]])
+        return t[:2], L @ L.T
+
+    def nll(t):
+        m, S = unpack(t)
+        total = 0.0
+        for yi, vi, oi in zip(y, var, obs):
+            M = S[np.ix_(oi, oi)] + np.diag(vi[oi])
+            r = yi[oi] - m[oi]
+            total += 0.5 * (np.linalg.slogdet(M)[1] + r @ np.linalg.solve(M, r))
+        return total
+
+    t0 = np.array([*np.nanmean(np.where(obs, y, np.nan), axis=0), 0.2, 0.0, 0.3])
+    best = minimize(nll, t0, method="BFGS", options={"gtol": 1e-9})
+    return unpack(best.x)
+
+
+def test_an_inadmissible_application_enters_with_what_it_determines_and_stays_flagged():
+    # before: an application whose fit lies outside the law's admissible region (b < 0, its
+    # refit inside the bounds leaving b undetermined) never entered the pooling: no
+    # posterior, not usable, left out of P(stable) (147 of 160 applications contributing in
+    # benchmarks/bench_pooling.py --seeds 0-3 --applications 40)
+    from modelgen.uq.pooled import ACCURACY_FLOOR
+
+    records, y, se = _inadmissible_procedure()
+    bounds = {"a": (0.0, np.inf), "b": (0.0, np.inf)}
+    entry = pool_records(records, ("a", "b"), bounds=bounds)
+    rec = records[0]
+    assert entry["available"] and entry["n_inadmissible"] == 1 and entry["n_inadmissible_borrowing"] == 1
+    assert entry["n_inadmissible_left_out"] == 0 and entry["n_applications"] == len(records)
+    assert rec.usable and rec.status == "inadmissible" and rec.borrowed == ("b",)
+    assert rec.reason.startswith("outside the law's admissible region: b = -41 < 0; enters P(stable) at its posterior")
+    assert "its own estimates of b not used" in rec.reason
+    # independent: the population from the estimates by hand (its a enters, its b does not),
+    # each variance with the accuracy floor (delta method to ln)
+    obs = np.ones(y.shape, dtype=bool)
+    obs[0, 1] = False
+    x = np.exp(y)
+    med = np.array([np.median(x[obs[:, j], j]) for j in range(2)])
+    var = se ** 2 + (ACCURACY_FLOOR * med[None, :]) ** 2 / x ** 2
+    m, S = _eb_by_hand(y, var, obs)
+    # its posterior: the population conditioned on its own estimate of ln a
+    V = np.linalg.inv(np.linalg.inv(S) + np.diag([1.0 / var[0, 0], 0.0]))
+    mu = V @ (np.linalg.solve(S, m) + np.array([y[0, 0] / var[0, 0], 0.0]))
+    np.testing.assert_allclose(np.log([rec.params["a"], rec.params["b"]]), mu, atol=2e-3)
+    np.testing.assert_allclose(rec.posterior["cov"][1, 1] / rec.params["b"] ** 2, V[1, 1], rtol=0.03)
+    # b borrowed through the population's correlation, not its median: the a of this
+    # application moves it by S_ba / S_aa (ln a - m_a)
+    assert abs(mu[1] - m[1]) > 0.02
+    # an ok application is the same precision-weighted combination
+    k = 5
+    Vk = np.linalg.inv(np.linalg.inv(S) + np.diag(1.0 / var[k]))
+    muk = Vk @ (np.linalg.solve(S, m) + y[k] / var[k])
+    np.testing.assert_allclose(np.log(records[k].posterior["params"]), muk, atol=2e-3)
+
+
+def test_an_inadmissible_application_contributes_to_p_stable_given_data(monkeypatch):
+    # P(stable | data) over every application: the inadmissible one by its posterior (under
+    # the 20 population replicates); stable where b < 3.2
+    from types import SimpleNamespace
+
+    from modelgen.uq import checks
+    from modelgen.uq.pooled import stability_probabilities
+
+    records, y, se = _inadmissible_procedure()
+    pool_records(records, ("a", "b"), bounds={"a": (0.0, np.inf), "b": (0.0, np.inf)})
+
+    class Evaluator:
+        @staticmethod
+        def max_real(params):
+            return np.asarray(params["b"], dtype=np.float64) - 3.2
+
+    n = len(records)
+    nominal = np.array([r.params["b"] - 3.2 for r in records])
+    ms = SimpleNamespace(records=records, nominal=nominal, prepared=None, parameter_names=("a", "b"),
+                         summary={}, evaluator=Evaluator(), model="m")
+    monkeypatch.setattr(checks, "_unit_factors", lambda ms, s: np.ones((n, 2)))
+    entry, columns = stability_probabilities(ms, np.ones(n), (3,), 4000)
+    ps = entry["p_stable"]
+    assert ps["n_applications"] == n and ps["n_with_posterior"] == n
+    p0 = columns["p_stable_given_data"][0]
+    assert columns["borrowed"][0] == "b"
+    # by hand: P(ln b < ln 3.2) under its posterior N(mu_b, V_bb) (the fitted population;
+    # the replicates spread it a little)
+    from scipy.stats import norm
+
+    post = records[0].posterior
+    mu_b, sd_b = np.log(post["params"][1]), np.sqrt(post["params_cov"][1, 1]) / post["params"][1]
+    assert 0.05 < p0 < 0.95
+    assert abs(p0 - norm.cdf((np.log(3.2) - mu_b) / sd_b)) < 0.06
+    np.testing.assert_allclose(ps["expected"], np.mean(columns["p_stable_given_data"]), atol=1e-12)

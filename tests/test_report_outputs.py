@@ -404,3 +404,25 @@ def test_the_report_warns_of_an_unconverged_population_and_of_left_out_applicati
     pool.update(converged=True, n_left_out=0)
     text = _text(render(summary, [], {}, {n: n for n in summary["results"]}))
     assert "did not converge" not in text and "left out of P(stable)" not in text
+
+
+def test_the_report_and_the_console_say_that_inadmissible_applications_enter_at_their_posterior(result):
+    """Applications fitted outside the law's admissible region that enter P(stable) at their
+    posterior under the population (``pooling.n_inadmissible_borrowing``), and any left
+    out, are said in words on the report and the console, not only counted in summary.json."""
+    import copy
+
+    from modelgen.commands.run import _pooling_warnings
+    from modelgen.report.html import render
+
+    summary = copy.deepcopy(result.summary)
+    pool = {"available": True, "converged": True, "n_borrowing": 1, "n_inadmissible": 3,
+            "n_inadmissible_borrowing": 2, "n_inadmissible_left_out": 1, "p_stable": {"expected": 0.4, "sd": 0.03}}
+    summary["results"]["m_ostermeyer"]["pooling"] = pool
+    text = _text(render(summary, [], {}, {n: n for n in summary["results"]}))
+    assert "2 applications fitted outside the law's admissible region (status inadmissible, flagged) enter " \
+           "P(stable) at their posterior" in text
+    assert "1 inadmissible applications left out of P(stable)" in text
+    lines = _pooling_warnings(pool)
+    assert lines[0].startswith("2 applications fitted outside the law's admissible region (status inadmissible")
+    assert lines[1].startswith("warning: 1 inadmissible application left out of P(stable)")

@@ -241,13 +241,23 @@ def _echo_results(summary: dict, out_dir, seconds: float) -> None:
 
 
 def _pooling_warnings(pool: dict) -> list[str]:
-    """The console's warnings on the partial pooling: non-identifiable applications left out
-    of P(stable), and a population whose fit did not converge (its numbers marked)."""
+    """The console's lines on the partial pooling: applications fitted outside the law's
+    admissible region that enter P(stable) at their posterior; warnings for non-identifiable
+    or inadmissible applications left out of P(stable), and for a population whose fit did
+    not converge (its numbers marked)."""
     lines = []
-    if pool.get("n_left_out"):
-        lines.append(f"warning: {count(pool['n_left_out'], 'non-identifiable application')} left out of "
-                     f"P(stable) ({pool.get('reason') or 'no finite posterior under the population'}; "
-                     "see their reasons)")
+    k = pool.get("n_inadmissible_borrowing")
+    if k:
+        lines.append(f"{count(k, 'application')} fitted outside the law's admissible region (status inadmissible, "
+                     "flagged) enter P(stable) at their posterior under the procedure's population: their own "
+                     "estimates outside the region not used, posterior draws outside it not counted (see their "
+                     "reasons)")
+    for key, what in (("n_left_out", "non-identifiable application"),
+                      ("n_inadmissible_left_out", "inadmissible application")):
+        if pool.get(key):
+            lines.append(f"warning: {count(pool[key], what)} left out of "
+                         f"P(stable) ({pool.get('reason') or 'no finite posterior under the population'}; "
+                         "see their reasons)")
     if pool.get("available") and pool.get("converged") is False:
         lines.append(f"warning: the population's fit did not converge ({pool.get('iterations')} EM iterations"
                      + (f"; {pool['convergence']}" if pool.get("convergence") else "")

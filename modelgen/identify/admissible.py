@@ -43,6 +43,12 @@ def table(law) -> bool:
     return bool(spec["bounds"] or spec["n_conditions"] or spec["relax"])
 
 
+def bounds(law) -> dict:
+    """The ``[admissible]`` bounds of the law: parameter name -> (lo, hi) (empty when it
+    declares none)."""
+    return {k: (float(lo), float(hi)) for k, (lo, hi) in _region(law)["bounds"].items()}
+
+
 def _bare_coefficient(law) -> str | None:
     """The parameter that is the law's coefficient of friction itself (Coulomb's ``mu``), or
     None."""

@@ -140,7 +140,11 @@ def verdict(records, usable: np.ndarray, label: str, dynamic: bool) -> dict:
 
     records: the model's :class:`~.tasks.AppRecord` list; usable: bool (n,) the applications
     that enter P(stable); dynamic: the law has states or inputs (its residuals are tested).
+    An ``inadmissible`` application that enters P(stable) at its posterior under the
+    population (:mod:`.pooled`) counts as rejected here: its own fit is outside the law's
+    region, so it is no evidence that the law describes the data.
     """
+    usable = np.asarray(usable, dtype=bool) & np.array([r.status != "inadmissible" for r in records], dtype=bool)
     n_fitted, n_usable, rejected = _fitted_and_rejected(records, usable)
     share = n_usable / n_fitted if n_fitted else float("nan")
     with_stats, medians = _residual_medians(records)

@@ -13,6 +13,16 @@ measured (the estimator simulates only complete fits), so its band grid is its n
 point (counted, ``n_without_band``). Applications that determine every parameter keep
 their own estimate as the nominal one (their posterior differs from it by the shrinkage).
 
+An ``inadmissible`` application (its fit outside the law's admissible region, its refit
+inside the bounds not usable either) is not dropped: it enters with the estimates its fit
+gives inside the region — in coefficient space the rates none of its out-of-bounds
+parameters enters, in parameter space the parameters inside the bounds — or with none,
+borrows the rest, keeps its status and reason (extended with what it borrowed) and counts in
+``n_inadmissible_borrowing``. A borrowing application whose posterior point lies outside the
+bounds gets the point of its posterior restricted to them (:func:`_restricted_points`); one
+whose whole posterior lies outside enters with none of its estimates. Its posterior draws
+outside the region are not counted as stable or as squeal (:func:`stability_probabilities`).
+
 :func:`stability_probabilities` then turns each application's posterior into
 ``P(stable | data of application i)`` by seeded draws through the model's evaluator under
 every replicate (the posterior predictive), and P(stable) as the mean of those with the
@@ -54,19 +64,47 @@ def _enters(rec) -> bool:
     return rec.status in ("ok", "non-identifiable")
 
 
-def _parameter_arrays(records, names):
-    """Estimates (n, p), covariances (n, p, p) and the applications (n,) that can enter."""
+def _judged(rec) -> bool:
+    """An application whose own fit lies outside the law's admissible region (``inadmissible``
+    from its identification, not yet pooled): it enters with the estimates its fit gives
+    inside the region (or none) and is judged at its posterior under the population."""
+    return rec.status == "inadmissible" and not rec.borrowed
+
+
+def _outside_bounds(rec, names: tuple, bounds: dict | None) -> tuple:
+    """The parameters of ``rec``'s own fit that are not finite or outside ``bounds`` (name ->
+    (lo, hi), the law's ``[admissible]`` bounds); every parameter when none is (the fit
+    breaks a condition of the whole law, such as its steady coefficient's range, which no one
+    parameter carries) or the law declares no bounds."""
+    out = []
+    for k in names:
+        v = float(rec.params.get(k, np.nan))
+        lo, hi = (bounds or {}).get(k, (-np.inf, np.inf))
+        if not (np.isfinite(v) and lo <= v <= hi):
+            out.append(k)
+    return tuple(out) if out and bounds else tuple(names)
+
+
+def _parameter_arrays(records, names, bounds=None):
+    """Estimates (n, p), covariances (n, p, p), the applications (n,) that can enter and the
+    inadmissible ones judged at their posterior (index -> the parameters they borrow): their
+    estimates of the parameters outside the bounds are not used (NaN)."""
     n, p = len(records), len(names)
     x = np.full((n, p), np.nan)
     C = np.full((n, p, p), np.nan)
     enter = np.zeros(n, dtype=bool)
+    judged = {}
     for i, rec in enumerate(records):
         c = rec.covariance
-        if _enters(rec) and c is not None and np.shape(c) == (p, p):
-            x[i] = [rec.params.get(k, np.nan) for k in names]
-            C[i] = c
+        if _judged(rec):
+            judged[i] = _outside_bounds(rec, names, bounds)
+        usable_cov = c is not None and np.shape(c) == (p, p)
+        if usable_cov and (_enters(rec) or (i in judged and len(judged[i]) < p)):
+            keep = np.array([i not in judged or k not in judged[i] for k in names])
+            x[i] = np.where(keep, [rec.params.get(k, np.nan) for k in names], np.nan)
+            C[i] = np.where(keep[:, None] & keep[None, :], c, np.nan)
             enter[i] = True
-    return x, C, enter
+    return x, C, enter, judged
 
 
 #: an estimate component more than this many times the median |estimate| of that component
@@ -85,11 +123,29 @@ def _off_scale(x: np.ndarray, enter: np.ndarray) -> np.ndarray:
         return enter & np.any(np.abs(x) > OFF_SCALE * med[None, :], axis=1)
 
 
-def _coefficient_arrays(records):
-    """Coefficient estimates (n, K), covariances (n, K, K) and the applications (n,) that
-    enter, from the equation-error likelihoods; None when some usable fit has none. An
-    application whose estimate is off the procedure's scale (:func:`_off_scale`) does not
-    enter."""
+def _rates_kept(library, K: int, rejected: tuple) -> tuple[np.ndarray, tuple]:
+    """(K,) bool: the coefficients of the rates none of the ``rejected`` parameters enters,
+    and the parameters that depend on a coefficient of another rate (those borrowed). A
+    rate whose fit gives a parameter outside the region is rejected whole: its other
+    coefficients come from the same broken regression. Without the library's map, nothing
+    is kept."""
+    names = tuple(getattr(library, "parameters", ()) or ())
+    uses = library.depends_on() if names and hasattr(library, "depends_on") else {}
+    if not uses or any(k not in uses for k in rejected):
+        return np.zeros(K, dtype=bool), names
+    bad = {j for k in rejected for j, _ in uses[k]}
+    rate_of = np.repeat(np.arange(len(library.rates)), [rate.size for rate in library.rates])
+    borrowed = tuple(k for k in names if any(j in bad for j, _ in uses[k]))
+    return ~np.isin(rate_of, sorted(bad)), borrowed
+
+
+def _coefficient_arrays(records, library=None, bounds=None):
+    """Coefficient estimates (n, K), covariances (n, K, K), the applications (n,) that enter
+    and the inadmissible ones judged at their posterior (index -> the parameters they
+    borrow), from the equation-error likelihoods; None when some ``ok`` or non-identifiable
+    fit has none. An inadmissible application enters with the coefficients of the rates its
+    fit keeps inside the bounds (:func:`_rates_kept`), or none. An application whose estimate
+    is off the procedure's scale (:func:`_off_scale`) does not enter."""
     entering = [r for r in records if _enters(r)]
     if not entering or any(r.likelihood is None or r.likelihood.get("space") != "coefficients" for r in entering):
         return None
@@ -98,10 +154,21 @@ def _coefficient_arrays(records):
     x = np.full((n, K), np.nan)
     C = np.full((n, K, K), np.nan)
     enter = np.zeros(n, dtype=bool)
+    judged = {}
+    names = tuple(getattr(library, "parameters", ()) or ())
     for i, rec in enumerate(records):
-        if _enters(rec) and rec.likelihood["estimate"].size == K:
-            x[i], C[i], enter[i] = rec.likelihood["estimate"], rec.likelihood["covariance"], True
-    return x, C, enter & ~_off_scale(x, enter)
+        lk = rec.likelihood
+        fits = lk is not None and lk.get("space") == "coefficients" and np.size(lk.get("estimate")) == K
+        if _enters(rec) and fits:
+            x[i], C[i], enter[i] = lk["estimate"], lk["covariance"], True
+        elif _judged(rec):
+            keep, judged[i] = _rates_kept(library, K, _outside_bounds(rec, names, bounds)) if names \
+                else (np.zeros(K, dtype=bool), ())
+            if fits and keep.any():
+                x[i] = np.where(keep, lk["estimate"], np.nan)
+                C[i] = np.where(keep[:, None] & keep[None, :], lk["covariance"], np.nan)
+                enter[i] = True
+    return x, C, enter & ~_off_scale(x, enter), judged
 
 
 def coefficient_map(library):
@@ -174,25 +241,29 @@ def _natural_posteriors(task: tuple) -> tuple:
         return posteriors(population, xj, Cj, borrow_all=borrow).natural(population.log)
 
 
-def _pooling_space(records: list, names: tuple, library):
+def _pooling_space(records: list, names: tuple, library, bounds: dict | None = None):
     """The space the population is fitted in and its arrays: (space, x (n, d), C (n, d, d),
-    enter (n,) bool, labels, log mask or None).  Coefficient space when a ``library`` is
-    given and every usable fit carries its coefficient likelihood, parameter space else."""
-    coefficients = _coefficient_arrays(records) if library is not None else None
+    enter (n,) bool, labels, log mask or None, judged: index -> parameters borrowed of every
+    inadmissible application judged at its posterior).  Coefficient space when a ``library``
+    is given and every ``ok`` or non-identifiable fit carries its coefficient likelihood,
+    parameter space else. ``bounds``: the law's admissible bounds (name -> (lo, hi))."""
+    coefficients = _coefficient_arrays(records, library, bounds) if library is not None else None
     if coefficients is not None:
-        x, C, enter = coefficients
-        return "coefficients", x, C, enter, [f"c{k}" for k in range(x.shape[1])], np.zeros(x.shape[1], dtype=bool)
-    x, C, enter = _parameter_arrays(records, names)
-    return "parameters", x, C, enter & ~_off_scale(x, enter), list(names), None
+        x, C, enter, judged = coefficients
+        return ("coefficients", x, C, enter, [f"c{k}" for k in range(x.shape[1])], np.zeros(x.shape[1], dtype=bool),
+                judged)
+    x, C, enter, judged = _parameter_arrays(records, names, bounds)
+    return "parameters", x, C, enter & ~_off_scale(x, enter), list(names), None, judged
 
 
-def _too_few_complete(records: list, enter: np.ndarray) -> str | None:
-    """Why the population is not determined (too few applications determine every
-    parameter), or None when enough do."""
+def _too_few_complete(records: list, n_entering: int) -> str | None:
+    """Why the population is not determined (too few of the ``n_entering`` applications —
+    those with an estimate, and the inadmissible ones — determine every parameter), or None
+    when enough do."""
     n_ok = sum(r.status == "ok" for r in records)
-    if n_ok >= max(MIN_COMPLETE, MIN_COMPLETE_SHARE * int(enter.sum())):
+    if n_ok >= max(MIN_COMPLETE, MIN_COMPLETE_SHARE * n_entering):
         return None
-    return (f"population not determined: only {n_ok} of {int(enter.sum())} applications determine "
+    return (f"population not determined: only {n_ok} of {n_entering} applications determine "
             f"every parameter (need >= {MIN_COMPLETE} and >= {MIN_COMPLETE_SHARE:.0%}); most applications "
             "do not determine the law, nothing is borrowed")
 
@@ -239,15 +310,35 @@ def _borrow(rec, names: tuple, theta: np.ndarray, own_data: bool = True) -> None
     rec.reason = (f"{rec.reason}; " if rec.reason else "") + f"{what}, no model-error band"
 
 
+def _admit(rec, names: tuple, theta: np.ndarray, rejected: tuple, own_data: bool) -> None:
+    """Give an application whose own fit is outside the law's admissible region its
+    posterior point ``theta`` (p,) as parameters: it keeps its status (``inadmissible``) and
+    reason, borrows the ``rejected`` parameters (its estimates of them, outside the region,
+    were not used; every parameter where ``own_data`` is False) and has no model-error band."""
+    borrowed = tuple(rejected) if own_data and rejected else tuple(names)
+    rec.borrowed = borrowed
+    rec.params = {k: float(v) for k, v in zip(names, theta)}
+    rec.grid_params = None
+    what = (f"its own estimates of {', '.join(borrowed)} not used, taken from the procedure's population"
+            if own_data else "none of its own estimates used, every parameter from the procedure's population "
+            "(its posterior is the population)")
+    rec.reason = ((f"{rec.reason}; " if rec.reason else "") + "enters P(stable) at its posterior under the "
+                  f"procedure's population (partial pooling: {what}; posterior draws outside the admissible "
+                  "region not counted), no model-error band")
+
+
 def _attach_posteriors(records: list, names: tuple, eligible: np.ndarray, space: str, own, params, replicates,
-                       own_data=None) -> int:
+                       own_data=None, judged=None) -> tuple[int, int]:
     """Set ``posterior`` on every ``eligible`` application whose posterior is finite and let
-    the non-identifiable ones borrow; ``own`` = (mean, cov) in ``space``, ``params`` = (theta,
-    theta_cov) in tribometer units, ``replicates`` = (mean, cov) per replicate or (None, None);
-    ``own_data`` (n,) bool: some estimate of the application entered its posterior (None: all).
-    Returns the number of applications that borrowed."""
+    the non-identifiable ones borrow, and the inadmissible ones ``judged`` (index ->
+    parameters rejected) enter at their posterior (:func:`_admit`); ``own`` = (mean, cov) in
+    ``space``, ``params`` = (theta, theta_cov) in tribometer units, ``replicates`` = (mean,
+    cov) per replicate or (None, None); ``own_data`` (n,) bool: some estimate of the
+    application entered its posterior (None: all). Returns the numbers of non-identifiable
+    and of inadmissible applications that borrowed."""
     (full, full_cov), (theta, theta_cov), (rep_mean, rep_cov) = own, params, replicates
-    n_borrowing = 0
+    judged = judged or {}
+    n_borrowing = n_admitted = 0
     for i, rec in enumerate(records):
         if not eligible[i] or not np.all(np.isfinite(theta[i])) or not np.all(np.isfinite(theta_cov[i])):
             continue
@@ -258,7 +349,78 @@ def _attach_posteriors(records: list, names: tuple, eligible: np.ndarray, space:
         if rec.status == "non-identifiable":
             _borrow(rec, names, theta[i], True if own_data is None else bool(own_data[i]))
             n_borrowing += 1
-    return n_borrowing
+        elif i in judged:
+            _admit(rec, names, theta[i], judged[i], True if own_data is None else bool(own_data[i]))
+            n_admitted += 1
+    return n_borrowing, n_admitted
+
+
+#: draws of a borrowing application's posterior that place its point inside the admissible
+#: bounds where its posterior point lies outside them (:func:`_restricted_points`)
+REGION_DRAWS = 4000
+
+
+def _restricted_points(theta: np.ndarray, own, library, names: tuple, bounds: dict | None, which: np.ndarray,
+                       applications) -> dict:
+    """Where the posterior point (n, p) of a borrowing application (``which`` (n,) bool)
+    lies outside the law's admissible ``bounds`` (its own likelihood pulls a borrowed
+    direction across a bound, e.g. beta < 0): the point of its posterior restricted to the
+    bounds, the median per parameter of its :data:`REGION_DRAWS` posterior draws (coefficient
+    space, seeded by the application's id) that lie inside (a box: each median is inside).
+    Replaces those rows of ``theta`` in place; returns (index -> share of the draws inside,
+    the indices (k,) of the applications without a draw inside, their points unchanged)."""
+    if not bounds or library is None:
+        return {}, np.zeros(0, dtype=np.int64)
+    lo = np.array([bounds.get(k, (-np.inf, np.inf))[0] for k in names])
+    hi = np.array([bounds.get(k, (-np.inf, np.inf))[1] for k in names])
+    mean, cov = own
+    to_params = coefficient_map(library)
+    out, none = {}, []
+    with np.errstate(invalid="ignore"):
+        outside = which & np.all(np.isfinite(theta), axis=1) & np.any((theta < lo) | (theta > hi), axis=1)
+    for i in np.flatnonzero(outside):
+        w, V = np.linalg.eigh(0.5 * (cov[i] + cov[i].T))
+        rng = np.random.default_rng([0xAD, int(applications[i])])
+        c = mean[i] + (rng.standard_normal((REGION_DRAWS, w.size)) * np.sqrt(np.maximum(w, 0.0))) @ V.T
+        with np.errstate(all="ignore"):
+            x = to_params(c)
+        inside = np.all(np.isfinite(x) & (x >= lo) & (x <= hi), axis=1)
+        if inside.any():
+            theta[i] = np.median(x[inside], axis=0)
+            out[int(i)] = float(inside.mean())
+        else:
+            none.append(int(i))
+    return out, np.array(none, dtype=np.int64)
+
+
+def _posteriors_inside(records: list, names: tuple, space: str, arrays: tuple, borrow: np.ndarray, fit: dict,
+                       library, bounds: dict | None) -> dict | None:
+    """The population and every posterior (:func:`_population_posteriors`), the points in
+    tribometer units with those of borrowing applications restricted to the admissible
+    ``bounds`` (:func:`_restricted_points`). A borrowing application whose own likelihood
+    puts its whole posterior outside the bounds (no draw inside) enters with none of its
+    estimates (the population refitted without them): its posterior is the population.
+    ``arrays`` = (x, C, enter); ``fit``: the keywords of :func:`_population_posteriors`
+    besides them. None where the population's likelihood is not finite."""
+    x, C, enter = arrays
+    stuck = np.zeros(len(records), dtype=bool)
+    for _ in range(2):
+        pop, replicas, post, own, rep = _population_posteriors(x, C, enter, borrow=borrow, **fit)
+        if not (np.isfinite(pop.log_likelihood) and post.usable.any()):
+            return None
+        theta, theta_cov = _in_parameters(space, library, *own)
+        restricted, none = _restricted_points(theta, own, library if space == "coefficients" else None, names,
+                                              bounds, borrow, [r.application for r in records])
+        if not none.size or stuck.any():
+            break
+        stuck[none] = True
+        x, C, enter = np.where(stuck[:, None], np.nan, x), np.where(stuck[:, None, None], np.nan, C), enter & ~stuck
+    for i in np.flatnonzero(stuck):
+        records[i].reason = ((f"{records[i].reason}; " if records[i].reason else "")
+                             + f"its own likelihood puts its whole posterior outside the admissible bounds (no draw "
+                             f"of {REGION_DRAWS} inside): none of its estimates used")
+    return {"pop": pop, "replicas": replicas, "post": post, "own": own, "rep": rep, "point": theta,
+            "point_cov": theta_cov, "restricted": restricted, "enter": enter}
 
 
 def _population_centre(records: list, names: tuple, theta: np.ndarray) -> dict | None:
@@ -286,30 +448,37 @@ def _flag_off_scale(records: list, enter: np.ndarray) -> None:
                 f"not pooled: its estimate is off the procedure's scale (more than {OFF_SCALE:g} times the median)")
 
 
-def _say_left_out(records: list, why: str) -> int:
-    """Say on every non-identifiable application that borrows nothing that it is left out of
+def _say_left_out(records: list, why: str, status: str = "non-identifiable") -> int:
+    """Say on every application of ``status`` that borrows nothing that it is left out of
     every statistic over applications, and why; returns their number."""
     n = 0
     for rec in records:
-        if rec.status == "non-identifiable" and not rec.borrowed:
+        if rec.status == status and not rec.borrowed:
             rec.reason = (f"{rec.reason}; " if rec.reason else "") + f"left out of P(stable): {why}"
             n += 1
     return n
 
 
-def pool_records(records: list, names: tuple, library=None, population=None, executor=None) -> dict:
+def pool_records(records: list, names: tuple, library=None, population=None, executor=None,
+                 bounds: dict | None = None) -> dict:
     """:func:`_pool_records`; every non-identifiable application it could not give a
-    posterior says so in its reason (``n_left_out``)."""
-    entry = _pool_records(records, names, library, population, executor)
+    posterior says so in its reason (``n_left_out``), every inadmissible one too
+    (``n_inadmissible_left_out``)."""
+    inadmissible = sum(_judged(r) for r in records)
+    entry = _pool_records(records, names, library, population, executor, bounds)
     why = ("its posterior under the population is not finite" if entry.get("available")
            else f"nothing borrowed ({entry.get('reason')})")
     left = _say_left_out(records, why)
     if left or "n_left_out" in entry:
         entry["n_left_out"] = left
+    if inadmissible:
+        entry["n_inadmissible"] = int(inadmissible)
+        entry["n_inadmissible_left_out"] = _say_left_out(records, why, "inadmissible")
     return entry
 
 
-def _pool_records(records: list, names: tuple, library=None, population=None, executor=None) -> dict:
+def _pool_records(records: list, names: tuple, library=None, population=None, executor=None,
+                  bounds: dict | None = None) -> dict:
     """Fit the population of one model's applications and attach every posterior.
 
     ``records``: the model's :class:`~.tasks.AppRecord` list, modified in place:
@@ -330,10 +499,11 @@ def _pool_records(records: list, names: tuple, library=None, population=None, ex
     names = tuple(names)
     n_nonid = sum(r.status == "non-identifiable" for r in records)
     base = {"n_non_identifiable": int(n_nonid), "method": METHOD}
-    space, x, C, enter, labels, log = _pooling_space(records, names, library)
+    space, x, C, enter, labels, log, judged = _pooling_space(records, names, library, bounds)
     if not enter.any():
         return {"available": False, "reason": "no application's fit gives a parameter covariance", **base}
-    reason = _too_few_complete(records, enter)
+    judged_mask = np.isin(np.arange(len(records)), list(judged))
+    reason = _too_few_complete(records, int((enter | judged_mask).sum()))
     if reason is not None:
         return {"available": False, **base, "reason": reason}
     pooled = _pooled_components(x, C)
@@ -342,37 +512,57 @@ def _pool_records(records: list, names: tuple, library=None, population=None, ex
     _flag_off_scale(records, enter)
     # a non-identifiable application whose own estimates determine nothing (all rejected, or
     # off the procedure's scale) gets the population itself: used, never dropped (docs/study.md)
-    borrow = np.array([r.status == "non-identifiable" for r in records])
+    borrow = np.array([r.status == "non-identifiable" for r in records]) | judged_mask
+    fit = {"pooled": pooled, "labels": labels, "log": log, "known": population, "executor": executor}
     try:
-        pop, replicas, post, own, rep = _population_posteriors(x, C, enter, pooled, labels, log, population,
-                                                               executor, borrow)
+        got = _posteriors_inside(records, names, space, (x, C, enter), borrow, fit, library, bounds)
     except (ValueError, np.linalg.LinAlgError) as exc:
         return {"available": False, "reason": f"population not estimable: {exc}", **base}
-    if not (np.isfinite(pop.log_likelihood) and post.usable.any()):
+    if got is None:
         return {"available": False, "reason": "population not estimable: its likelihood is not finite", **base}
-    theta, theta_cov = _in_parameters(space, library, *own)
-    n_borrowing = _attach_posteriors(records, names, (enter | borrow) & post.usable, space, own, (theta, theta_cov),
-                                     _stacked_replicates(rep), post.observed.any(axis=1))
+    pop, replicas, post, theta, restricted = got["pop"], got["replicas"], got["post"], got["point"], got["restricted"]
+    n_borrowing, n_admitted = _attach_posteriors(records, names, (got["enter"] | borrow) & post.usable, space,
+                                                 got["own"], (theta, got["point_cov"]), _stacked_replicates(got["rep"]),
+                                                 post.observed.any(axis=1), judged)
+    _say_restricted(records, restricted)
     entry = {
         "available": True, **base, "space": space,
         "n_applications": int(pop.n_applications), "n_complete": int(pop.n_complete),
-        "n_borrowing": int(n_borrowing), "n_without_band": int(n_borrowing),
+        "n_borrowing": int(n_borrowing), "n_without_band": int(n_borrowing + n_admitted),
+        "n_inadmissible_borrowing": int(n_admitted), "n_restricted": len(restricted),
         "n_left_out": int(sum(r.status == "non-identifiable" and not r.borrowed for r in records)),
         "iterations": int(pop.iterations), "converged": bool(pop.converged),
         "log_likelihood": float(pop.log_likelihood),
         "accuracy_floor": ACCURACY_FLOOR, "n_population_replicates": len(replicas),
     }
-    if pop.method != "EM":          # the EM stopped unconverged: how the maximum was reached
-        entry["convergence"] = pop.method
-    unconverged = sum(not r.converged for r in replicas)
-    if unconverged:
-        entry["n_replicates_unconverged"] = int(unconverged)
-    if population is not None:      # given, not fitted: say so beside the method
-        entry["population_known"] = True
+    entry.update(_fit_notes(pop, replicas, population is not None))
     centre = _population_centre(records, names, theta)
     if centre is not None:
         entry["population"] = centre
     return entry
+
+
+def _say_restricted(records: list, restricted: dict) -> None:
+    """Extend the reason of every application whose point was restricted to the admissible
+    bounds (index -> share of its draws inside, :func:`_restricted_points`)."""
+    for i, share in restricted.items():
+        if records[i].posterior is not None:
+            records[i].reason += (f"; its posterior point lies outside the admissible bounds: the median of its "
+                                  f"posterior draws inside them ({100 * share:.0f} % of {REGION_DRAWS})")
+
+
+def _fit_notes(pop, replicas: list, known: bool) -> dict:
+    """The pooling entry's notes on how the population was reached: the direct maximisation
+    where the EM stopped unconverged, unconverged replicates, a population given (not fitted)."""
+    out = {}
+    if pop.method != "EM":          # the EM stopped unconverged: how the maximum was reached
+        out["convergence"] = pop.method
+    unconverged = sum(not r.converged for r in replicas)
+    if unconverged:
+        out["n_replicates_unconverged"] = int(unconverged)
+    if known:                       # given, not fitted: say so beside the method
+        out["population_known"] = True
+    return out
 
 
 def _correlation(cov: np.ndarray) -> np.ndarray:

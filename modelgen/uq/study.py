@@ -927,12 +927,16 @@ def _identify(apps, prepared: dict, options: StudyOptions, executor: Executor,
 def _pool(by_model: dict, laws: dict, executor: Executor | None = None) -> dict:
     """``results.MODEL.pooling`` of every model: the procedure's population and each
     application's posterior (:mod:`.pooled`); applications that do not determine some
-    parameters borrow them instead of being dropped. The population's replicates are refitted
+    parameters borrow them instead of being dropped, and those whose fit lies outside the
+    law's admissible region are judged at their posterior (the estimates outside its bounds
+    not used). The population's replicates are refitted
     over ``executor`` (its workers are idle once the fits are done; profile of a warm study:
     the replicates were most of the 0.7 s the pooling took in this process)."""
+    from ..identify import admissible
     from .pooled import pool_records
 
-    return {n: pool_records(records, tuple(laws[n].params), getattr(laws[n], "library", None), executor=executor)
+    return {n: pool_records(records, tuple(laws[n].params), getattr(laws[n], "library", None), executor=executor,
+                            bounds=admissible.bounds(laws[n].law))
             for n, records in by_model.items()}
 
 

@@ -31,8 +31,8 @@ class AppRecord:
     (small, picklable; None when the law is refitted by Gauss-Newton per point), for the
     global check of the alpha-cut extremes (:mod:`.checks`); ``posterior``: (median (n_law,),
     covariance (n_law, n_law)) under the procedure's population (:mod:`.pooled`), or None;
-    ``borrowed``: the parameters a ``non-identifiable`` application takes from the
-    population (empty when it determines all, or is not pooled).
+    ``borrowed``: the parameters a ``non-identifiable`` or ``inadmissible`` application
+    takes from the population (empty when it determines all, or is not pooled).
     """
 
     model: str
