@@ -18,7 +18,10 @@ may lie from it; its two parts, the applications' own uncertainty and the popula
 ``pooling.p_stable.lo``–``hi``; where the error comes from: the sum of ``p_i - 1[stable_i]``
 over the identified and over the borrowing applications (each divided by n), and how many
 of each are flipped (|p_i - truth_i| > 0.5); the same over the borrowing applications
-alone against their truth. The last rows: mean error, mean |error| and the largest |error|
+alone against their truth. After the seeds, per group (identified; non-identifiable and
+inadmissible applications that borrow), the sum of ``p_i - truth_i``, of ``p_i (1 - p_i)``,
+their ratio z (a group whose P(stable | data) is right on average has |z| of order 1) and
+the group's median set power. The last rows: mean error, mean |error| and the largest |error|
 over the seeds, RMS of error / sd and the share of seeds whose truth lies in the interval
 (per group of seeds, e.g. ``--seeds 0-9,100-109``, and over all); the sum of
 ``p_i (1 - p_i)`` per application by how far its power level lies from the median (the
@@ -180,6 +183,46 @@ def _by_distance(p: np.ndarray, power: np.ndarray, used: np.ndarray) -> np.ndarr
     v = np.where(used, p * (1.0 - p), 0.0)
     band = np.digitize(d, DISTANCE_BANDS[1:-1])
     return np.array([[np.sum(used & (band == b)), np.sum(v[band == b])] for b in range(len(DISTANCE_BANDS) - 1)])
+
+
+def _group_of(rec) -> str:
+    if rec.status == "ok":
+        return "identified"
+    return f"{rec.status}, borrowing" if rec.borrowed else f"{rec.status}, not used"
+
+
+def _groups(records: list, p: np.ndarray, stable: np.ndarray, used: np.ndarray, power: np.ndarray) -> dict:
+    """Per group of applications (identified; non-identifiable and inadmissible ones that
+    borrow): count, sum of p_i - 1[stable_i], sum of p_i (1 - p_i) and the set powers."""
+    out = {}
+    for i, rec in enumerate(records):
+        g = out.setdefault(_group_of(rec), {"n": 0, "err": 0.0, "var": 0.0, "power": []})
+        g["power"].append(float(power[i]))
+        if used[i] and np.isfinite(p[i]):
+            g["n"] += 1
+            g["err"] += float(p[i] - stable[i])
+            g["var"] += float(p[i] * (1.0 - p[i]))
+    return out
+
+
+def _print_groups(rows: list) -> None:
+    """Calibration per group over the seeds: is a group's P(stable | data) right on average
+    (z = sum of p - truth over sqrt(sum of p (1 - p)))? And where its applications sit
+    (median set power)."""
+    total = {}
+    for r in rows:
+        for name, g in r.get("groups", {}).items():
+            t = total.setdefault(name, {"n": 0, "err": 0.0, "var": 0.0, "power": []})
+            t["n"] += g["n"]
+            t["err"] += g["err"]
+            t["var"] += g["var"]
+            t["power"] += g["power"]
+    if not total:
+        return
+    print("by group (over the seeds): " + "; ".join(
+        f"{name}: {t['n']} used, sum (p - truth) {t['err']:+.2f}, sum p (1 - p) {t['var']:.2f}, z "
+        f"{t['err'] / np.sqrt(max(t['var'], 1e-12)):+.2f}, median set power {np.median(t['power']):.0f}"
+        for name, t in sorted(total.items())))
 
 
 def _max_re(ms, theta: np.ndarray, scale: np.ndarray) -> np.ndarray:
@@ -362,6 +405,7 @@ def one_seed(seed: int, folder: Path, procedure: Path, n_apps: int, model_error:
     extra = _oracle(ms, kept.records, truth["metadata"], seed, stable) if oracle else {}
     extra["by_distance"] = _by_distance(p_i, np.asarray(truth["set_power"], dtype=np.float64), used)
     extra["truth_measured"] = float(measured.mean())
+    extra["groups"] = _groups(ms.records, p_i, stable, used, np.asarray(truth["set_power"], dtype=np.float64))
     if diagnose:
         tp = np.column_stack([params[k] for k in ms.parameter_names])
         extra.update(_diagnose(ms, kept.records, truth["metadata"], tp, true_re, np.where(used, p_i, np.nan), seed))
@@ -494,6 +538,7 @@ def _summarise(rows: list) -> None:
               + ", ".join(f"{b}: {v / max(k, 1):.4f} ({int(k)} applications)" for b, (k, v) in zip(bands, t)))
     if any("oracle" in r for r in rows):
         _print_oracle(rows, truth)
+    _print_groups(rows)
     _print_as_measured(rows)
     _print_diag_summary(rows)
 
