@@ -361,14 +361,17 @@ REGION_DRAWS = 4000
 
 
 def _restricted_points(theta: np.ndarray, own, library, names: tuple, bounds: dict | None, which: np.ndarray,
-                       applications) -> dict:
+                       applications) -> tuple[dict, np.ndarray]:
     """Where the posterior point (n, p) of a borrowing application (``which`` (n,) bool)
     lies outside the law's admissible ``bounds`` (its own likelihood pulls a borrowed
     direction across a bound, e.g. beta < 0): the point of its posterior restricted to the
     bounds, the median per parameter of its :data:`REGION_DRAWS` posterior draws (coefficient
     space, seeded by the application's id) that lie inside (a box: each median is inside).
     Replaces those rows of ``theta`` in place; returns (index -> share of the draws inside,
-    the indices (k,) of the applications without a draw inside, their points unchanged)."""
+    the indices (k,) of the applications without a draw inside, their points unchanged).
+    Coefficient space only (``library`` None: nothing restricted): in parameter space the
+    positive parameters are pooled in logarithms, so a posterior point stays inside a bound
+    at 0."""
     if not bounds or library is None:
         return {}, np.zeros(0, dtype=np.int64)
     lo = np.array([bounds.get(k, (-np.inf, np.inf))[0] for k in names])
