@@ -122,14 +122,15 @@ def _mapped_covariance(to_params, mean, cov):
     return np.einsum("npk,nkl,nql->npq", J, cov, J)
 
 
-def _population_posteriors(x, C, enter, pooled, labels, log, known=None, executor=None, borrow=None):
+def _population_posteriors(x, C, enter, pooled, labels, log, known=None, executor=None, borrow=None, seed=0):
     """The population of the ``pooled`` components (accuracy floor added to every entering
     application's covariance), its replicates on resamples of the applications, and every
     application's posterior under each: (population, replicates, posteriors, (mean (n, d),
     cov (n, d, d)) in the pooled space's natural units, [(mean, cov)] per replicate).
     ``known``: a population of the pooled components taken as given (no fit, no replicates).
     ``borrow`` (n,) bool: applications that get the population itself as their posterior
-    where their own data determine no component (None: none)."""
+    where their own data determine no component (None: none). ``seed``: the replicates'
+    resamples (int or tuple of ints, :func:`~modelgen.identify.population.replicate_populations`)."""
     from ..identify.population import fit_population, posteriors, replicate_populations, with_accuracy_floor
     from ..runtime.executor import map_or_here
 
@@ -145,7 +146,7 @@ def _population_posteriors(x, C, enter, pooled, labels, log, known=None, executo
         pop, replicas = known, []
     else:
         pop = fit_population(xj[enter], Cj[enter], [labels[k] for k in j], None if log is None else log[j])
-        replicas = replicate_populations(xj[enter], Cj[enter], pop, N_REPLICATES, seed=0, executor=executor)
+        replicas = replicate_populations(xj[enter], Cj[enter], pop, N_REPLICATES, seed=seed, executor=executor)
 
     borrow = np.zeros(n, dtype=bool) if borrow is None else np.asarray(borrow, dtype=bool)
 
@@ -297,10 +298,10 @@ def _say_left_out(records: list, why: str) -> int:
     return n
 
 
-def pool_records(records: list, names: tuple, library=None, population=None, executor=None) -> dict:
+def pool_records(records: list, names: tuple, library=None, population=None, executor=None, seed=0) -> dict:
     """:func:`_pool_records`; every non-identifiable application it could not give a
     posterior says so in its reason (``n_left_out``)."""
-    entry = _pool_records(records, names, library, population, executor)
+    entry = _pool_records(records, names, library, population, executor, seed)
     why = ("its posterior under the population is not finite" if entry.get("available")
            else f"nothing borrowed ({entry.get('reason')})")
     left = _say_left_out(records, why)
@@ -309,7 +310,7 @@ def pool_records(records: list, names: tuple, library=None, population=None, exe
     return entry
 
 
-def _pool_records(records: list, names: tuple, library=None, population=None, executor=None) -> dict:
+def _pool_records(records: list, names: tuple, library=None, population=None, executor=None, seed=0) -> dict:
     """Fit the population of one model's applications and attach every posterior.
 
     ``records``: the model's :class:`~.tasks.AppRecord` list, modified in place:
@@ -325,7 +326,9 @@ def _pool_records(records: list, names: tuple, library=None, population=None, ex
     of the pooled components (names ``c0..`` in coefficient space, the parameter names
     otherwise) taken as known instead of fitted, without replicates — e.g. the generator's
     own population in ``benchmarks/bench_pooling.py --oracle``. ``executor``: where the
-    population's replicates are refitted (one task each; None: here; the same numbers). Returns
+    population's replicates are refitted (one task each; None: here; the same numbers).
+    ``seed``: the stream of the replicates' resamples of the applications (int or tuple of
+    ints; the study passes its per-model stream, :func:`.streams.seed_words`). Returns
     ``results.MODEL.pooling`` without the probabilities."""
     names = tuple(names)
     n_nonid = sum(r.status == "non-identifiable" for r in records)
@@ -345,7 +348,7 @@ def _pool_records(records: list, names: tuple, library=None, population=None, ex
     borrow = np.array([r.status == "non-identifiable" for r in records])
     try:
         pop, replicas, post, own, rep = _population_posteriors(x, C, enter, pooled, labels, log, population,
-                                                               executor, borrow)
+                                                               executor, borrow, seed)
     except (ValueError, np.linalg.LinAlgError) as exc:
         return {"available": False, "reason": f"population not estimable: {exc}", **base}
     if not (np.isfinite(pop.log_likelihood) and post.usable.any()):

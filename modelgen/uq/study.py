@@ -814,7 +814,7 @@ def _run(data, columns, plan: StudyPlan, evaluators: dict, executor: Executor, s
                                      [a.time for a in apps])
     apps = _without_samples(apps)
     with stages.stage("pooling"):
-        pooling = _pool(by_model, laws, executor)
+        pooling = _pool(by_model, laws, models, options.seed, executor)
     steps = {n: stability_step(models[n], evaluators[n], options, executor, stages) for n in options.models}
     with stages.stage("stability"):
         studies = {n: _analyse(models[n], by_model[n], options, sims[n].s if n in sims else None, steps[n])
@@ -924,15 +924,22 @@ def _identify(apps, prepared: dict, options: StudyOptions, executor: Executor,
     return by_model
 
 
-def _pool(by_model: dict, laws: dict, executor: Executor | None = None) -> dict:
+#: the constant naming the per-model stream of the population replicates' resamples
+POPULATION_STREAM = 0x90
+
+
+def _pool(by_model: dict, laws: dict, models: dict, seed: int, executor: Executor | None = None) -> dict:
     """``results.MODEL.pooling`` of every model: the procedure's population and each
     application's posterior (:mod:`.pooled`); applications that do not determine some
-    parameters borrow them instead of being dropped. The population's replicates are refitted
+    parameters borrow them instead of being dropped. The population's replicates resample
+    the applications from the model's own stream of the study's ``seed``
+    (:func:`.streams.seed_words`, :data:`POPULATION_STREAM`), and are refitted
     over ``executor`` (its workers are idle once the fits are done; profile of a warm study:
     the replicates were most of the 0.7 s the pooling took in this process)."""
     from .pooled import pool_records
 
-    return {n: pool_records(records, tuple(laws[n].params), getattr(laws[n], "library", None), executor=executor)
+    return {n: pool_records(records, tuple(laws[n].params), getattr(laws[n], "library", None), executor=executor,
+                            seed=seed_words(seed, POPULATION_STREAM, models[n]))
             for n, records in by_model.items()}
 
 
