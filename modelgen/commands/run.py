@@ -205,7 +205,6 @@ def _echo_results(summary: dict, out_dir, seconds: float) -> None:
     for name, r in summary["results"].items():
         p = r["p_stable"]
         ci = r["sampling"]
-        fit = r.get("adequacy", {})
         if not p.get("determined", True):
             used = r["n_applications"]
             click.echo(f"{name}: P(stable) not determined ({count(used, 'application')} usable, "
@@ -224,12 +223,8 @@ def _echo_results(summary: dict, out_dir, seconds: float) -> None:
                        "(each application's identification uncertainty as a probability of stability; "
                        "this sequence of applications only, model error not in it)"
                        + (f"; {given_data['misfit_note']}" if given_data.get("misfit_note") else ""))
-        if (r.get("p_stable_agreement") or {}).get("sentence"):
-            click.echo(f"{name}: {r['p_stable_agreement']['sentence']}")
-        if fit.get("sentence"):
-            click.echo(f"{name}: {fit['sentence']}")
-        if (r.get("marginal") or {}).get("sentence"):
-            click.echo(f"{name}: {r['marginal']['sentence']}")
+        for line in _sentences(r):
+            click.echo(f"{name}: {line}")
     from .reading import time_unit_lines
 
     for line in time_unit_lines(summary["data"].get("info", {}).get("preparation", {}).get("notes")):
@@ -238,6 +233,17 @@ def _echo_results(summary: dict, out_dir, seconds: float) -> None:
         click.echo("data: the built-in synthetic procedure (demonstration numbers, not a measurement; "
                    "give yours with --data)")
     click.echo(f"report: {out_dir}/report.html  ({seconds:.1f} s)")
+
+
+def _sentences(r: dict) -> list[str]:
+    """The console's sentences of one model after its numbers: whether the two P(stable)
+    agree, the law's adequacy, reference values of the sweep without an operating point, the
+    marginal sets."""
+    lines = [(r.get("p_stable_agreement") or {}).get("sentence"), (r.get("adequacy") or {}).get("sentence")]
+    note = (r.get("reference_sensitivity") or {}).get("note")
+    lines.append(f"warning: reference sweep: {note}" if note else None)
+    lines.append((r.get("marginal") or {}).get("sentence"))
+    return [line for line in lines if line]
 
 
 def _pooling_warnings(pool: dict) -> list[str]:

@@ -304,7 +304,10 @@ def reference_sweep(ms, sim: Similarity, points: int = REFERENCE_POINTS) -> dict
 
     ``s = q_model / q_ref`` for every application, ``q_ref`` log-spaced over the range
     of the usable applications' own mean ``q`` (the median included); the three
-    operating-point choices are given beside the curve. Returns the summary.json entry
+    operating-point choices are given beside the curve. A ``q_ref`` where the fixed point is
+    not found has P(stable) NaN, ``n_valid`` None and its reason in ``reasons`` (aligned with
+    ``q_ref``, "" where found), counted in ``n_without_operating_point`` and said in ``note``
+    (:func:`failed_points_note`; "" when every point has one). Returns the summary.json entry
     ``results.MODEL.reference_sensitivity`` or ``{"available": False, "reason"}``.
     """
     from ..data import scaling
@@ -329,20 +332,45 @@ def reference_sweep(ms, sim: Similarity, points: int = REFERENCE_POINTS) -> dict
         else:
             x = _evaluate(ms.evaluator, scaling.to_model_units(raw, s, law))[usable]
         choices[choice] = {"p_stable": cdf.p_stable(x), "n_valid": int(np.isfinite(x).sum())}
-    for s_ref in fixed["s"]:
+    reasons = [str(r) for r in fixed["reason"]]
+    for s_ref, why in zip(fixed["s"], reasons):
+        if why:                               # no operating point there: nothing evaluated, the reason kept
+            p.append(float("nan"))
+            n_valid.append(None)
+            continue
         values = _evaluate(ms.evaluator, scaling.to_model_units(raw, np.full(ms.nominal.size, s_ref), law))
         x = values[usable]
         p.append(cdf.p_stable(x))
         n_valid.append(int(np.isfinite(x).sum()))
     return {"available": True, "quantity": sim.entry.get("quantity"), "q_model": sim.q_model,
             "q_ref": [float(v) for v in grid], "s": [float(v) for v in fixed["s"]],
-            "p_stable": p, "n_valid": n_valid, "q_median": sim.q_median,
+            "p_stable": p, "n_valid": n_valid, "reasons": reasons,
+            "n_without_operating_point": sum(bool(r) for r in reasons),
+            "note": failed_points_note(grid, reasons, sim.entry.get("quantity")), "q_median": sim.q_median,
             "q_range": [float(q.min()), float(q.max())], "n_applications": int(usable.sum()),
             "choices": choices, "chosen": sim.choice,
             "method": "the nominal law of every usable application mapped with one factor s = q_model / q_ref "
                       "for each q_ref (log-spaced over the applications' own mean values, the median "
                       "included), s the fixed point s = q_model(s) / q_ref (q_model with the law mapped by s); "
                       "P(stable) over the applications valid at that q_ref"}
+
+
+#: failed reference values named one by one in :func:`failed_points_note` (the rest counted)
+NAMED_POINTS = 3
+
+
+def failed_points_note(grid, reasons, quantity=None) -> str:
+    """The sentence of a reference sweep whose fixed point failed at some ``q_ref`` (``reasons``
+    aligned with ``grid``, "" where found): how many, each (the first :data:`NAMED_POINTS`) with
+    its reason; "" when every point has one."""
+    bad = [(float(q), r) for q, r in zip(grid, reasons) if r]
+    if not bad:
+        return ""
+    named = "; ".join(f"q_ref = {q:.4g}: {r}" for q, r in bad[:NAMED_POINTS])
+    more = f"; and {len(bad) - NAMED_POINTS} more (summary.json reasons)" if len(bad) > NAMED_POINTS else ""
+    return (f"no operating point under the similarity map at {len(bad)} of {len(grid)} "
+            f"reference values of {quantity or 'the matched quantity'} ({named}{more}); P(stable) is not given "
+            "there")
 
 
 def time_scale_sweep(ms, s: np.ndarray, frozen: np.ndarray | None = None,
