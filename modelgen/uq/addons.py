@@ -40,7 +40,8 @@ class Frozen:
 
 def run_addons(studies: dict, sims: dict, options, stages: Stages) -> dict:
     """Add the entries to every ``ms.summary`` (and its applications.csv columns); returns
-    ``{"decomposition": dict | None, "frozen": {model with states: Frozen}}``."""
+    ``{"decomposition": dict | None, "frozen": {model with states: Frozen}, "pair": (plain, rich)
+    of the symbolic models (:func:`plain_and_rich`)}``."""
     for ms in studies.values():
         if ms.fe is not None:
             _matrix_model_entries(ms, options)
@@ -62,7 +63,8 @@ def run_addons(studies: dict, sims: dict, options, stages: Stages) -> dict:
             for name in symbolic:
                 _sweeps(symbolic, name, sims.get(name), frozen.get(name, Frozen()),
                         _brake_frequency(symbolic[name], options))
-    return {"decomposition": _decomposition(symbolic, frozen, sims, options), "frozen": frozen}
+    return {"decomposition": _decomposition(symbolic, frozen, sims, options), "frozen": frozen,
+            "pair": plain_and_rich(symbolic)}
 
 
 #: why the add-ons that re-evaluate the generated evaluator are not run for a matrix model
@@ -143,18 +145,41 @@ def _scale(ms) -> np.ndarray:
     return ms.scale if ms.scale is not None else np.ones(ms.nominal.size)
 
 
-def plain_and_rich(studies: dict) -> tuple[str | None, str | None]:
-    """The comparison's pair: the first constant law and the first law with the most states."""
-    states = {n: ms.n_law_states() for n, ms in studies.items()}
-    plain = [n for n, k in states.items() if k == 0]
+def comparison_pair(states: dict, allows=None) -> tuple[str | None, str | None]:
+    """The comparison's pair ``(plain, rich)`` by a rule that does not depend on the order of
+    ``--models``: ``rich`` the law with the most states (ties: the model name that sorts
+    first), ``plain`` a law without states, those that ``allows(plain, rich)`` (a constant
+    coefficient on the same mechanics: the decomposition) first, then by name. ``states``:
+    model name -> number of law states. None where there is no such model."""
     most = max(states.values()) if states else 0
-    rich = [n for n, k in states.items() if k == most and most > 0]
-    return (plain[0] if plain else None), (rich[0] if rich else None)
+    rich = sorted(n for n, k in states.items() if k == most and most > 0)
+    if not rich:
+        return (min((n for n, k in states.items() if k == 0), default=None)), None
+    plains = sorted((n for n, k in states.items() if k == 0),
+                    key=lambda n: (not (allows is not None and allows(n, rich[0])), n))
+    return (plains[0] if plains else None), rich[0]
+
+
+def plain_and_rich(studies: dict) -> tuple[str | None, str | None]:
+    """The comparison's pair among ``studies`` (:func:`comparison_pair`; the decomposition is
+    allowed where the plain law is a constant coefficient on the rich law's mechanics)."""
+    return comparison_pair({n: ms.n_law_states() for n, ms in studies.items()},
+                           lambda p, r: _allows_frozen_limit(studies[p], studies[r]))
+
+
+def _allows_frozen_limit(plain, rich) -> bool:
+    return (decomposition.constant_coefficient_parameter(plain.model) is not None
+            and decomposition.same_mechanics(plain.model, rich.model))
 
 
 def _frozen_limits(studies: dict) -> dict:
-    """Every model with states -> :class:`Frozen` from the first constant law that allows it."""
-    plains = [n for n, ms in studies.items() if decomposition.constant_coefficient_parameter(ms.model) is not None]
+    """Every model with states -> :class:`Frozen` from the constant-coefficient models of the
+    study in the order of their names (the first that allows it: a constant coefficient on
+    the same mechanics), never in the order of ``--models``. Every such model gives the same
+    max Re (the mechanics see the constant law's coefficient alone, at ``mu_0``); the rule
+    fixes which one the entry names as its source."""
+    plains = sorted(n for n, ms in studies.items()
+                    if decomposition.constant_coefficient_parameter(ms.model) is not None)
     out = {}
     for name, ms in studies.items():
         if ms.n_law_states() == 0:

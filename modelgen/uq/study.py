@@ -34,7 +34,7 @@ from ..runtime.executor import Executor, chunks
 from ..runtime.progress import Stages
 from ..runtime.wording import count
 from ..fe.model import FEModel, is_matrix_model
-from .addons import run_addons
+from .addons import comparison_pair, run_addons
 from ..workspace import Workspace
 from .plan import StudyPlan, check_matrix_options, plan_study
 from .streams import seed_words
@@ -647,13 +647,15 @@ def _versions() -> dict:
     return out
 
 
-def _comparison(summaries: dict, decomposition: dict | None = None) -> dict | None:
-    plain = [k for k, s in summaries.items() if s["friction_law_states"] == 0]
-    most = max(s["friction_law_states"] for s in summaries.values())
-    rich = [k for k, s in summaries.items() if s["friction_law_states"] == most and most > 0]
-    if not plain or not rich:
+def _comparison(summaries: dict, decomposition: dict | None = None, pair: tuple | None = None) -> dict | None:
+    """``comparison``: a law without states against the law with the most states, chosen by
+    :func:`.addons.comparison_pair` (never by the order of ``--models``), the add-ons'
+    ``pair`` (the decomposition's) preferred."""
+    plain, rich = comparison_pair({k: s["friction_law_states"] for k, s in summaries.items()},
+                                  lambda p, r: pair is not None and (p, r) == tuple(pair))
+    if plain is None or rich is None:
         return None
-    a, b = summaries[plain[0]], summaries[rich[0]]
+    a, b = summaries[plain], summaries[rich]
     if not (a["p_stable"].get("determined", True) and b["p_stable"].get("determined", True)):
         return None   # a P(stable) that is not determined is compared with nothing
     wa = a["p_stable"]["max"] - a["p_stable"]["min"]
@@ -674,7 +676,7 @@ def _comparison(summaries: dict, decomposition: dict | None = None) -> dict | No
         + (", wider than the model-error interval: more applications, not a better law, would sharpen "
            "this estimate further." if (ci["hi"] - ci["lo"]) > wb else ".")
     )
-    out = {"models": [plain[0], rich[0]], "band_width": {plain[0]: wa, rich[0]: wb},
+    out = {"models": [plain, rich], "band_width": {plain: wa, rich: wb},
            "ratio": ratio, "sentence": sentence}
     if decomposition is not None:
         out["decomposition"] = decomposition
@@ -703,8 +705,9 @@ def _decomposition_sentence(decomposition: dict | None, plain_label: str, rich_l
 
 def _headline(summaries: dict, decomposition: dict | None = None) -> str:
     """One sentence for the reader: the result of the most detailed friction model (and, when
-    a constant law is beside it, which part of the difference is the definition of mu)."""
-    name = max(summaries, key=lambda k: summaries[k]["friction_law_states"])
+    a constant law is beside it, which part of the difference is the definition of mu); of
+    several with as many states, the name that sorts first (not the order of ``--models``)."""
+    name = max(sorted(summaries), key=lambda k: summaries[k]["friction_law_states"])
     r = summaries[name]
     p, ci = r["p_stable"], r["sampling"]
     warning = " ".join(s["adequacy"]["sentence"] for s in summaries.values()
@@ -755,8 +758,9 @@ def _operating_point(choice: str, scales: dict) -> dict:
 
 
 def _headline_sweep(summaries: dict) -> dict | None:
-    """The time-scale sweep of the most detailed friction model (``results.MODEL.time_scale_sweep``)."""
-    name = max(summaries, key=lambda k: summaries[k]["friction_law_states"])
+    """The time-scale sweep of the most detailed friction model (``results.MODEL.time_scale_sweep``;
+    of several, the name that sorts first)."""
+    name = max(sorted(summaries), key=lambda k: summaries[k]["friction_law_states"])
     sweep = summaries[name].get("time_scale_sweep")
     return {"model": name, **sweep} if sweep else None
 
@@ -837,7 +841,7 @@ def _run(data, columns, plan: StudyPlan, evaluators: dict, executor: Executor, s
     with stages.stage("bias example"):
         example = _example(apps, studies, options)
     summary = _summary(summaries, path, data is None, procedure, apps, scales, models, options, executor, stages,
-                       added["decomposition"], steps)
+                       added["decomposition"], steps, added["pair"])
     reader = {a.id: a.decisions() for a in procedure.index}
     return StudyResult(summary, studies, _mean_cof(apps, by_model), example,
                        np.array([int(a.id) for a in apps], dtype=np.int64), reader)
@@ -994,10 +998,11 @@ def _mean_cof(apps, by_model: dict) -> np.ndarray:
 
 
 def _summary(summaries, path, synthetic, procedure, apps, scales, models, options, executor, stages,
-             decomposition, steps) -> dict:
-    """The summary.json dict."""
-    first = next(iter(scales.values()), None)
-    comparison = _comparison(summaries, decomposition)
+             decomposition, steps, pair=None) -> dict:
+    """The summary.json dict (``scaling``: the similarity of the model whose name sorts first
+    among those with one; ``pair``: the add-ons' comparison pair)."""
+    first = scales[min(scales)] if scales else None
+    comparison = _comparison(summaries, decomposition, pair)
     return {
         "results": summaries,
         "headline": _headline(summaries, decomposition),
