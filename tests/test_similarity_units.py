@@ -159,3 +159,33 @@ def test_a_matrix_model_has_the_same_fixed_point():
         assert point["s"][0] == pytest.approx(_independent_fixed_point(697.0), rel=1e-11)
         np.testing.assert_allclose(s, expected, rtol=1e-11)
         assert point["unmapped"]["q"] == pytest.approx(7.517745867788992, rel=1e-12)
+
+
+@pytest.mark.parametrize("variant", ["si", "tmm", "gmm"])
+def test_a_mapped_start_converges_in_fewer_steps_to_the_same_fixed_point(variants, variant):
+    """Every reference value after the first (the applications' own levels, the reference
+    sweep) starts the fixed point from the first's, the mapped estimate ``s_1 q_1 / q_ref``,
+    instead of from the law unmapped (``s = 1``): 4 evaluations of the steady state instead
+    of 5 in every unit system, the same ``s`` to 1e-9, and ``s`` scales with the units."""
+    model, ev = variants[variant]
+    unit = {"si": 1.0, "tmm": 1e3, "gmm": 1e9}[variant]
+    q_median = float(np.median(Q_APPS))
+    grid = np.geomspace(Q_APPS.min(), Q_APPS.max(), 13)
+    by_hand = unit * np.array([_independent_fixed_point(q) for q in grid])
+    unmapped = scaling.mapped_operating_point(model, ev, grid, start="unmapped")
+    chained = scaling.mapped_operating_point(model, ev, grid)
+    median = scaling.mapped_operating_point(model, ev, q_median)
+    sweep = scaling.mapped_operating_point(model, ev, grid, start=median["s"] * q_median / grid)
+    assert unmapped["iterations"] == 5 and chained["iterations"] == 5 and sweep["iterations"] == 4
+    assert sweep["unmapped"] is None and chained["unmapped"] == unmapped["unmapped"] == median["unmapped"]
+    for point in (unmapped, chained, sweep):
+        np.testing.assert_allclose(point["s"], by_hand, rtol=1e-9)
+    np.testing.assert_allclose(sweep["s"], unmapped["s"], rtol=1e-9)
+    np.testing.assert_allclose(chained["s"], unmapped["s"], rtol=1e-9)
+    # the rows after the first, alone: 4 evaluations from the first's fixed point
+    rest = scaling.mapped_operating_point(model, ev, grid[1:], start=chained["s"][0] * grid[0] / grid[1:])
+    assert rest["iterations"] == 4
+    # the applications' own levels, as the study solves them
+    point, s_apps = scaling.median_and_application_points(model, ev, q_median, Q_APPS)
+    np.testing.assert_allclose(s_apps, unit * np.array([_independent_fixed_point(q) for q in Q_APPS]), rtol=1e-9)
+    assert point["s"][0] == pytest.approx(median["s"], rel=1e-15) and point["unmapped"] == median["unmapped"]

@@ -276,17 +276,24 @@ def _reasons(evaluator, params: dict, n: int) -> np.ndarray:
     return np.broadcast_to(np.asarray(why, dtype=object), (n,)).copy()
 
 
-def mapped_operating_point(model, evaluator, q_ref, strict: bool = True) -> dict:
+def mapped_operating_point(model, evaluator, q_ref, strict: bool = True, start=None) -> dict:
     """The model's operating point with its law mapped to model units: the fixed point
     ``s = q_model(s) / q_ref``, for one reference value or an array of them (K,).
 
     ``q_model(s)``: the matched quantity at the model's steady state (mechanics at their
     defaults) with the law's default parameters (tribometer units) mapped by ``s``
-    (:func:`to_model_units`). Solved by secant steps on ``log s`` from ``s_0 = q_model(1) /
-    q_ref`` (the law unmapped), to :data:`FIXED_POINT_RTOL`. Returns ``{"s", "q", "inputs":
-    name -> (K,), "iterations", "reason": (K,) "" where converged}`` (arrays, or floats for a
-    scalar ``q_ref``; ``"unmapped"``: ``{"inputs", "q"}`` at ``s = 1``, the law's defaults used
-    as model units, the start of the iteration). ``strict``: a :class:`~modelgen.errors.UserError` (one line naming the
+    (:func:`to_model_units`). Solved by secant steps on ``log s``, to
+    :data:`FIXED_POINT_RTOL`, from ``start``: None, the first ``q_ref`` from ``s_0 =
+    q_model(1) / q_ref`` (the law unmapped) and every other from the first's fixed point
+    ``s_1``, the mapped estimate ``s_1 q_ref,1 / q_ref`` (exact where the model's ``q`` does
+    not move with the law's map, which moves it little: 4 evaluations of the steady state
+    instead of 5 for the Hoffmann-Ostermeyer model in SI, (t, mm, s) and (g, mm, s)); an
+    array (K,) of such estimates (non-positive or NaN entries: from ``s = 1``); or
+    ``"unmapped"``, every ``q_ref`` from ``s = 1``. Returns ``{"s", "q", "inputs": name ->
+    (K,), "iterations" (the most any stage took), "reason": (K,) "" where converged}``
+    (arrays, or floats for a scalar ``q_ref``; ``"unmapped"``: ``{"inputs", "q"}`` at ``s =
+    1``, the law's defaults used as model units; None when no ``q_ref`` started there).
+    ``strict``: a :class:`~modelgen.errors.UserError` (one line naming the
     mechanics file, the reference value and why) where the fixed point is not found; else
     NaN there and the reason.
     """
@@ -295,7 +302,7 @@ def mapped_operating_point(model, evaluator, q_ref, strict: bool = True) -> dict
     q_ref = np.atleast_1d(np.asarray(q_ref, dtype=np.float64))
     defaults = {k: np.full(q_ref.size, float(model.parameters[k])) for k in law.parameter_names}
     state = _FixedPoint(model, evaluator, law, defaults, q_ref)
-    state.solve()
+    state.solve(start)
     if strict and state.reason.any():
         k = int(np.flatnonzero(state.reason != "")[0])
         raise UserError(f"no operating point of {model.name!r} under the similarity map at q_ref = {q_ref[k]:.6g}: "
@@ -309,7 +316,8 @@ def mapped_operating_point(model, evaluator, q_ref, strict: bool = True) -> dict
 def median_and_application_points(model, evaluator, q_median: float, q_apps) -> tuple[dict, np.ndarray]:
     """The fixed points at the median ``q_ref`` and at every application's own level at once:
     ``(point, s_apps)``, ``point`` the :func:`mapped_operating_point` result over ``[q_median,
-    q_apps[ok]...]`` (index 0 the median's), ``s_apps`` (n,) each application's own factor
+    q_apps[ok]...]`` (index 0 the median's, solved from ``s = 1``, the applications' from the
+    median's fixed point), ``s_apps`` (n,) each application's own factor
     ``s_i = q_model(s_i) / q_i`` (NaN where ``q_i`` is not a positive number). A fixed point
     not found, at the median or at an application's level, is refused in one line naming the
     mechanics file and the application."""
@@ -336,54 +344,87 @@ def _law_of(model):
 
 
 class _FixedPoint:
-    """Secant iteration on ``h(u) = log(q_model(e^u) / q_ref) - u`` for every reference value."""
+    """Secant iteration on ``h(u) = log(q_model(e^u) / q_ref) - u`` for every reference value,
+    in stages of rows (:meth:`solve`)."""
 
     def __init__(self, model, evaluator, law, defaults, q_ref):
         self.model, self.evaluator, self.law, self.defaults, self.q_ref = model, evaluator, law, defaults, q_ref
         self.reason = np.full(q_ref.size, "", dtype=object)
+        self.q = np.full(q_ref.size, np.nan)
+        self.inputs: dict = {}
         self.iterations = 0
+        self.unmapped = None
 
-    def g(self, s: np.ndarray) -> np.ndarray:
-        """``q_model(s) / q_ref`` (NaN where the mapped steady state is not valid, its reason kept)."""
-        q, inputs, why = model_quantity(self.model, self.evaluator, to_model_units(self.defaults, s, self.law))
-        self.q, self.inputs = q, inputs
-        fresh = (why != "") & (self.reason == "")
-        self.reason[fresh] = [f"the steady state with the law mapped by s = {v:.6g} is not valid ({w})"
-                              for v, w in zip(s[fresh], why[fresh])]
-        return q / self.q_ref
+    def g(self, s: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """``q_model(s) / q_ref`` of ``rows`` (NaN where the mapped steady state is not valid,
+        its reason kept)."""
+        params = to_model_units({k: v[rows] for k, v in self.defaults.items()}, s, self.law)
+        q, inputs, why = model_quantity(self.model, self.evaluator, params)
+        self.q[rows] = q
+        for k, v in inputs.items():
+            self.inputs.setdefault(k, np.full(self.q_ref.size, np.nan))[rows] = v
+        reason = self.reason[rows]
+        fresh = (why != "") & (reason == "")
+        reason[fresh] = [f"the steady state with the law mapped by s = {v:.6g} is not valid ({w})"
+                         for v, w in zip(s[fresh], why[fresh])]
+        self.reason[rows] = reason
+        return q / self.q_ref[rows]
 
-    def solve(self) -> None:
+    def _stages(self, start):
+        """``(rows, their start or None: from s = 1)`` in order (:func:`mapped_operating_point`);
+        the second stage's start is read once the first is solved."""
+        n = self.q_ref.size
+        if isinstance(start, str) or (start is None and n == 1):
+            yield np.arange(n), None
+            return
+        if start is not None:
+            yield np.arange(n), np.broadcast_to(np.asarray(start, dtype=np.float64), (n,))
+            return
+        yield np.arange(1), None
+        s1 = self.q[0] / self.q_ref[0] if self.reason[0] == "" else np.nan
+        yield np.arange(1, n), s1 * self.q_ref[0] / self.q_ref[1:]
+
+    def solve(self, start=None) -> None:
         if not (np.all(np.isfinite(self.q_ref)) and np.all(self.q_ref > 0)):
             raise UserError(f"no scale factor from tribometer to model: the reference value of the matched "
                             f"quantity must be positive (procedure reference {float(np.min(self.q_ref)):.6g})")
-        u0 = np.zeros(self.q_ref.size)
-        h0 = np.log(self.g(np.ones(self.q_ref.size)))          # s = 1: the law unmapped
-        self.unmapped = {"inputs": {k: float(v[0]) for k, v in self.inputs.items()}, "q": float(self.q[0])}
-        u1 = u0 + h0
-        h1 = np.log(self.g(np.exp(u1))) - u1
-        self.iterations = 2
+        for rows, first in self._stages(start):
+            self.iterations = max(self.iterations, self._iterate(rows, first))
+        bad = self.reason != ""
+        self.s = np.where(bad, np.nan, self.q / self.q_ref)
+        self.q = np.where(bad, np.nan, self.q)
+        self.inputs = {k: np.where(bad, np.nan, v) for k, v in self.inputs.items()}
+
+    def _iterate(self, rows: np.ndarray, start) -> int:
+        """The secant steps of ``rows`` from ``start`` (None, or a non-positive entry: ``s = 1``,
+        the law unmapped, kept as ``unmapped`` for row 0); the number of evaluations."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u0 = np.zeros(rows.size) if start is None else np.where(np.isfinite(start) & (start > 0),
+                                                                    np.log(start), 0.0)
+        h0 = np.log(self.g(np.exp(u0), rows)) - u0
+        if start is None and rows[0] == 0:
+            self.unmapped = {"inputs": {k: float(v[0]) for k, v in self.inputs.items()}, "q": float(self.q[0])}
+        u1 = u0 + h0                                     # a plain step of the map s -> q_model(s) / q_ref
+        h1 = np.log(self.g(np.exp(u1), rows)) - u1
+        iterations = 2
         while True:
             done = np.abs(h1) <= FIXED_POINT_RTOL
-            if np.all(done | (self.reason != "")):
-                break
-            if self.iterations >= FIXED_POINT_ITERATIONS:
-                stuck = ~done & (self.reason == "")
-                self.reason[stuck] = [f"the fixed point s = q_model(s) / q_ref did not converge in "
-                                      f"{self.iterations} iterations (s = {np.exp(u):.6g}, relative change "
-                                      f"{abs(h):.3g})" for u, h in zip(u1[stuck], h1[stuck])]
-                break
+            open_ = ~done & (self.reason[rows] == "")
+            if not open_.any():
+                return iterations
+            if iterations >= FIXED_POINT_ITERATIONS:
+                self.reason[rows[open_]] = [f"the fixed point s = q_model(s) / q_ref did not converge in "
+                                            f"{iterations} iterations (s = {np.exp(u):.6g}, relative change "
+                                            f"{abs(h):.3g})" for u, h in zip(u1[open_], h1[open_])]
+                return iterations
             with np.errstate(divide="ignore", invalid="ignore"):
                 slope = (h1 - h0) / (u1 - u0)
                 step = np.where(np.isfinite(slope) & (slope != 0), -h1 / slope, h1)   # else a plain step
             step = np.where(done, 0.0, np.clip(step, -2.0, 2.0))
             u0, h0 = u1, h1
             u1 = u1 + step
-            h1 = np.where(done, h0, np.log(self.g(np.exp(u1))) - u1)
-            self.iterations += 1
-        bad = self.reason != ""
-        self.s = np.where(bad, np.nan, self.q / self.q_ref)
-        self.q = np.where(bad, np.nan, self.q)
-        self.inputs = {k: np.where(bad, np.nan, v) for k, v in self.inputs.items()}
+            h1 = np.where(done, h0, np.log(self.g(np.exp(u1), rows)) - u1)
+            iterations += 1
 
 
 def reference_power(procedure_or_truth) -> float:

@@ -321,7 +321,9 @@ def reference_sweep(ms, sim: Similarity, points: int = REFERENCE_POINTS) -> dict
         return {"available": False, "reason": "the applications do not span a range of the matched quantity"}
     raw = nominal_parameters(ms)
     grid = np.unique(np.concatenate([np.geomspace(q.min(), q.max(), points), [sim.q_median]]))
-    fixed = scaling.mapped_operating_point(ms.model, ms.evaluator, grid, strict=False)   # NaN where none
+    # NaN where none; every q_ref from the median's fixed point (a mapped estimate, not the law unmapped)
+    fixed = scaling.mapped_operating_point(ms.model, ms.evaluator, grid, strict=False,
+                                           start=sim.s_median * sim.q_median / grid)
     p, n_valid = [], []
     choices = {}
     for choice, s in (("median", np.full(ms.nominal.size, sim.s_median)),
