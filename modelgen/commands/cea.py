@@ -114,23 +114,11 @@ def command(model, assignments, region, per_shift, max_shifts, fmt, workers, sch
 
 def _decoupled_note(system, evaluator, params) -> None:
     """A note on stderr (the verdict stands) when DOFs with mass are decoupled from the rest
-    (:func:`modelgen.fe.system.decoupled_dofs`), with the first one's own eigenvalues."""
-    import numpy as np
+    (:func:`modelgen.fe.system.decoupled_note`), with the first one's own eigenvalues."""
+    from ..fe.system import decoupled_note
 
-    dofs = system.decoupled
-    if not len(dofs):
-        return
-    i = int(dofs[0])
-    m, d, k = (float(X[0][i, i]) for X in evaluator.matrices(params))
-    lam = np.roots([m, d, k])
-    lam = lam[np.argmax(lam.imag)]
-    sign, hz = "+-"[int(lam.imag < 0)], abs(lam.imag) / (2 * math.pi)
-    click.echo(f"note: {count(len(dofs), 'DOF')} with mass (first: DOF {i + 1}, 1-based) "
-               f"{'is' if len(dofs) == 1 else 'are'} decoupled (row and column hold only the diagonal in every "
-               f"matrix of M, D and K): each adds an oscillator's eigenvalues of its own (DOF {i + 1}: λ = "
-               f"{lam.real + 0.0:.6g} {sign} {abs(lam.imag):.6g}i, {hz:.6g} Hz); "
-               "constraint rows left in with a unit diagonal? remove those DOFs (a DOF without mass adds no "
-               "eigenvalue)", err=True)
+    if len(system.decoupled):
+        click.echo(f"note: {decoupled_note(system.decoupled, evaluator.matrices(params))['sentence']}", err=True)
 
 
 def _overall(result, region) -> str:

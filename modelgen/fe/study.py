@@ -53,6 +53,7 @@ from .cea import CEAOptions
 from .model import is_matrix_model
 from .evaluator import SparseEvaluator, max_real_of, resolve_region
 from .stability import DIVERGENCE, FLUTTER, MARGINAL, classify, decisive_max_real, verdict
+from .system import decoupled_note
 from ..runtime.wording import count
 
 SOLVERS = ("reduced", "full")
@@ -630,6 +631,9 @@ class FEStability:
                                  "unit": self.model.parameter_info[k].unit}
                              for k, (lo, hi) in self.ranges.items()}},
             "failed_applications": len(self.failed),
+            # DOFs with mass decoupled from the rest (constraint rows left in?), at the default parameters
+            "decoupled": (decoupled_note(self.model.system.decoupled, self.full.matrices({}))
+                          if len(self.model.system.decoupled) else None),
             "similarity": ("a law with inputs is mapped from the tribometer with the scale factor of the model's "
                            "operating point at its default parameters, the law mapped by that factor (a fixed "
                            "point); each application is then evaluated at its own operating parameters, where the "

@@ -539,6 +539,34 @@ def decoupled_dofs(matrices: list, masses: list, n: int) -> np.ndarray:
     return np.flatnonzero(massive & ~coupled)
 
 
+def decoupled_note(dofs, matrices) -> dict | None:
+    """What :func:`decoupled_dofs` found, for every output that reports on the model (``modelgen
+    cea``'s note on stderr, an FE study's ``results.MODEL.fe.decoupled``, its report and
+    console): ``{"dofs": [1-based], "n", "first", "eigenvalue": {"re", "im"}, "hz", "sentence"}``
+    with the first DOF's own oscillator ``m λ² + d λ + k = 0`` at the parameter set of
+    ``matrices`` (``(M, D, K)``, each a list whose first entry is that set's sparse matrix, as
+    an evaluator's ``matrices`` returns them); None when no DOF is decoupled."""
+    import math
+
+    dofs = [int(i) for i in np.asarray(dofs).ravel()]
+    if not dofs:
+        return None
+    i = dofs[0]
+    m, d, k = (float(X[0][i, i]) for X in matrices)
+    lam = np.roots([m, d, k])
+    lam = lam[np.argmax(lam.imag)]
+    sign, hz = "+-"[int(lam.imag < 0)], abs(lam.imag) / (2 * math.pi)
+    many = len(dofs) != 1
+    sentence = (f"{len(dofs)} DOF{'s' if many else ''} with mass (first: DOF {i + 1}, 1-based) "
+                f"{'are' if many else 'is'} decoupled (row and column hold only the diagonal in every "
+                f"matrix of M, D and K): each adds an oscillator's eigenvalues of its own (DOF {i + 1}: λ = "
+                f"{lam.real + 0.0:.6g} {sign} {abs(lam.imag):.6g}i, {hz:.6g} Hz); "
+                "constraint rows left in with a unit diagonal? remove those DOFs (a DOF without mass adds no "
+                "eigenvalue)")
+    return {"dofs": [j + 1 for j in dofs], "n": len(dofs), "first": i + 1,
+            "eigenvalue": {"re": float(lam.real), "im": float(abs(lam.imag))}, "hz": float(hz), "sentence": sentence}
+
+
 def one_triangle(A: sp.csr_matrix) -> str | None:
     """``"upper"`` or ``"lower"`` when ``A`` looks like one triangle of a symmetric matrix (square,
     more than one row, a nonzero diagonal entry in more than half of its rows, and every one of its
