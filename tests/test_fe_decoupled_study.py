@@ -1,6 +1,7 @@
-"""An FE study says when DOFs with mass are decoupled (issue 16): ``modelgen cea`` noted them
-on stderr, the study (``modelgen run`` with a matrix model) said nothing in its summary, its
-report or its console. The ring with one constraint row left in with a unit diagonal in M and
+"""An FE study says when DOFs with mass are decoupled, and when a matrix file was read
+otherwise than its standard says (issue 16): ``modelgen cea`` noted the DOFs on stderr, the
+study (``modelgen run`` with a matrix model) said nothing in its summary, its report or its
+console. The ring with one constraint row left in with a unit diagonal in M and
 K: that DOF is an undamped oscillator of its own, λ = ±i (0.159155 Hz)."""
 
 from __future__ import annotations
@@ -41,6 +42,12 @@ def test_a_study_of_a_matrix_model_reports_its_decoupled_dofs(tmp_path, capsys):
     M, D, K, E = ring()
     n = M.shape[0]
     model = write_ring(tmp_path, with_rows(M, [1.0]), with_rows(D, [0.0]), with_rows(K, [1.0]), with_rows(E, [0.0]))
+    # K as a Matrix Market file declared symmetric that stores its upper triangle: read mirrored, with a note
+    from test_fe_matrix_market_upper import _upper_file
+
+    _upper_file(tmp_path / "K.mtx", with_rows(K, [1.0]).toarray())
+    mech = tmp_path / "ring_mechanics.toml"
+    mech.write_text(mech.read_text().replace('K0 = "K.npz"', 'K0 = "K.mtx"'))
     shutil.copy(modelgen.paths.models_dir() / "coulomb.toml", tmp_path / "coulomb.toml")
     data = tmp_path / "procedure.csv"
     synthesize(data, n_applications=6, seed=3, duration=5.0)
@@ -58,3 +65,7 @@ def test_a_study_of_a_matrix_model_reports_its_decoupled_dofs(tmp_path, capsys):
     assert "λ = 0 + 1i, 0.159155 Hz" in note["sentence"]
     text = re.sub(r"\s+", " ", html.unescape(re.sub(r"<[^>]+>", " ", (out / "report.html").read_text())))
     assert "Decoupled DOFs." in text and note["sentence"] in text
+    notes = json.loads((out / "summary.json").read_text())["results"]["ring_coulomb"]["fe"]["notes"]
+    assert notes == ["'K.mtx' is declared symmetric but stores its upper triangle (the standard stores the lower "
+                     "one): read mirrored, as scipy.io.mmread reads it"]
+    assert f"ring_coulomb: note: {notes[0]}" in console and f"Matrix file. {notes[0]}." in text

@@ -113,10 +113,13 @@ def command(model, assignments, region, per_shift, max_shifts, fmt, workers, sch
 
 
 def _decoupled_note(system, evaluator, params) -> None:
-    """A note on stderr (the verdict stands) when DOFs with mass are decoupled from the rest
+    """Notes on stderr (the verdict stands): a matrix file read otherwise than its standard says
+    (``system.notes``), and DOFs with mass decoupled from the rest
     (:func:`modelgen.fe.system.decoupled_note`), with the first one's own eigenvalues."""
     from ..fe.system import decoupled_note
 
+    for line in system.notes:                 # files read otherwise than their standard (a mirrored upper triangle)
+        click.echo(f"note: {line}", err=True)
     if len(system.decoupled):
         click.echo(f"note: {decoupled_note(system.decoupled, evaluator.matrices(params))['sentence']}", err=True)
 

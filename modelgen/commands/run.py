@@ -238,11 +238,12 @@ def _echo_results(summary: dict, out_dir, seconds: float) -> None:
 def _sentences(r: dict) -> list[str]:
     """The console's sentences of one model after its numbers: whether the two P(stable)
     agree, the law's adequacy, reference values of the sweep without an operating point, the
-    marginal sets, a matrix model's decoupled DOFs."""
+    marginal sets, a matrix model's reading notes and decoupled DOFs."""
     lines = [(r.get("p_stable_agreement") or {}).get("sentence"), (r.get("adequacy") or {}).get("sentence")]
     note = (r.get("reference_sensitivity") or {}).get("note")
     lines.append(f"warning: reference sweep: {note}" if note else None)
     lines.append((r.get("marginal") or {}).get("sentence"))
+    lines += [f"note: {line}" for line in (r.get("fe") or {}).get("notes", [])]
     decoupled = (r.get("fe") or {}).get("decoupled")
     lines.append(f"note: {decoupled['sentence']}" if decoupled else None)
     return [line for line in lines if line]

@@ -49,7 +49,7 @@ MAX_DIMENSION = 10**8
 MAX_BYTES = 4 * 2**30
 
 
-def read_matrix(reference: str, base: Path, *, source: str, key: str) -> sp.csr_matrix:
+def read_matrix(reference: str, base: Path, *, source: str, key: str, notes: list | None = None) -> sp.csr_matrix:
     """The matrix a ``"file:variable"`` reference names, relative to folder ``base``.
 
     Checks: the file exists and is readable in its format, the variable exists (the
@@ -57,7 +57,9 @@ def read_matrix(reference: str, base: Path, *, source: str, key: str) -> sp.csr_
     is allocated for them (:data:`MAX_DIMENSION`, :data:`MAX_BYTES`, and what the file's
     bytes can hold), the content is a 2-D numeric array or sparse matrix with real finite
     entries. Every dtype NumPy reads (float16/32/64 of either byte order, integers,
-    booleans, complex with zero imaginary part) comes back as native float64.
+    booleans, complex with zero imaginary part) comes back as native float64. ``notes``: a list
+    that gets a line for a file read otherwise than its format's standard says (a Matrix Market
+    file declared symmetric that stores its upper triangle: mirrored).
     """
     def fail(message: str) -> ModelFileError:
         return ModelFileError(f"key {key!r}: {message}", source=source)
@@ -74,7 +76,7 @@ def read_matrix(reference: str, base: Path, *, source: str, key: str) -> sp.csr_
         raise fail(f"matrix file {file!r} {what} ({path})")
     what = f"{file}" + (f":{variable}" if variable else "")
     try:
-        value = _load(path, suffix, variable, fail)
+        value = _load(path, suffix, variable, fail, notes)
         return _checked(value, fail, what)
     except ModelFileError:
         raise
@@ -85,7 +87,7 @@ def read_matrix(reference: str, base: Path, *, source: str, key: str) -> sp.csr_
         raise fail(f"cannot read matrix file {file!r} as {suffix}: {first}") from None
 
 
-def _load(path: Path, suffix: str, variable: str, fail):
+def _load(path: Path, suffix: str, variable: str, fail, notes=None):
     if path.stat().st_size == 0:
         raise fail(f"matrix file {path.name!r} is empty (0 bytes)")
     if suffix == ".mat":
@@ -95,7 +97,7 @@ def _load(path: Path, suffix: str, variable: str, fail):
             raise fail(f"a Matrix Market file holds one matrix: drop ':{variable}'")
         from .matrixmarket import read_matrix_market
 
-        return read_matrix_market(path, fail, MAX_DIMENSION)
+        return read_matrix_market(path, fail, MAX_DIMENSION, notes)
     if suffix == ".npy":
         if variable:
             raise fail(f"a .npy file holds one array: drop ':{variable}'")

@@ -17,10 +17,13 @@ Rules enforced here (each breach is one line naming the file, the line and the t
   against what the file's bytes can hold before anything is allocated;
 * the number of data lines is exactly the declared one; indices lie within the shape;
 * ``symmetric``, ``skew-symmetric`` and ``hermitian`` files store one triangle only (the
-  standard's lower triangle, the diagonal included except for skew): an entry above the
-  diagonal is an error naming it, never silently mirrored and added (a file that stores
+  standard's lower triangle, the diagonal included except for skew). A coordinate file
+  whose off-diagonal entries all lie *above* the diagonal (the upper triangle: not the
+  standard, but what some exporters write) is read mirrored as ``scipy.io.mmread`` reads
+  it, with a note (``notes``); one with entries on both sides is an error naming the first
+  that breaks the side of the others, never silently mirrored and added (a file that stores
   both triangles would otherwise have its off-diagonal entries doubled). For an array
-  layout the declared count (n(n+1)/2 or n(n-1)/2 values) enforces the same;
+  layout the declared count (n(n+1)/2 or n(n-1)/2 values) enforces the lower triangle;
 * a ``pattern`` file holds no values and is refused.
 
 Repeated coordinates are summed (the COO convention of ``scipy.io.mmread``).
@@ -43,10 +46,11 @@ _WORDS = {"format": ("coordinate", "array"), "field": ("real", "integer", "compl
           "symmetry": ("general", "symmetric", "skew-symmetric", "hermitian")}
 
 
-def read_matrix_market(path: Path, fail, max_dimension: int):
+def read_matrix_market(path: Path, fail, max_dimension: int, notes: list | None = None):
     """The matrix of the Matrix Market file ``path``: a sparse COO matrix (coordinate) or a
     dense 2-D array (array layout), float64 or complex128. ``fail(message)`` makes the
-    caller's error; ``max_dimension`` bounds rows and columns."""
+    caller's error; ``max_dimension`` bounds rows and columns; ``notes``: a list that gets
+    one line for a file read otherwise than the standard says (its upper triangle mirrored)."""
     name = path.name
     with open(path, "rb") as handle:
         raw = handle.read()
@@ -72,7 +76,11 @@ def read_matrix_market(path: Path, fail, max_dimension: int):
     number = _NUMBER[field]
     n_values = 2 if field == "complex" else 1
     if layout == "coordinate":
-        return _coordinate(name, body, rows, cols, symmetry, number, n_values, fail)
+        matrix, upper = _coordinate(name, body, rows, cols, symmetry, number, n_values, fail)
+        if upper and notes is not None:
+            notes.append(f"{name!r} is declared {symmetry} but stores its upper triangle (the standard stores the "
+                         "lower one): read mirrored, as scipy.io.mmread reads it")
+        return matrix
     return _array(name, body, rows, cols, symmetry, number, n_values, fail)
 
 
@@ -143,10 +151,13 @@ def _values(name, lineno, tokens, number, fail) -> complex | float:
 
 
 def _coordinate(name, body, rows, cols, symmetry, number, n_values, fail):
+    """``(matrix, upper)``: the COO matrix, one-triangle files mirrored; ``upper`` when the
+    file stored its upper triangle."""
     count = len(body)
     row = np.empty(count, dtype=np.int64)
     col = np.empty(count, dtype=np.int64)
     data = np.empty(count, dtype=np.complex128 if n_values == 2 else np.float64)
+    side = None                               # "lower" or "upper": the side of the first off-diagonal entry
     for k, (lineno, line) in enumerate(body):
         tokens = line.split()
         if len(tokens) != 2 + n_values:
@@ -156,12 +167,8 @@ def _coordinate(name, body, rows, cols, symmetry, number, n_values, fail):
             if not _SIZE.fullmatch(token) or not 1 <= int(token) <= limit:
                 raise fail(f"{name!r} line {lineno}: {what} index {token!r} is not an integer in 1..{limit}")
         i, j = int(tokens[0]), int(tokens[1])
-        if symmetry != "general" and (j > i or (symmetry == "skew-symmetric" and i == j)):
-            kept = "strictly below" if symmetry == "skew-symmetric" else "on or below"
-            raise fail(f"{name!r} line {lineno}: entry ({i}, {j}) lies {'on' if i == j else 'above'} the diagonal of "
-                       f"a file declared {symmetry}, which stores only the triangle {kept} the diagonal (a file "
-                       "holding both triangles: declare it general; one holding the upper triangle: write the "
-                       "lower one)")
+        if symmetry != "general":
+            side = _side(name, lineno, i, j, symmetry, side, fail)
         row[k], col[k] = i - 1, j - 1
         data[k] = _values(name, lineno, tokens[2:], number, fail)
     if symmetry != "general":
@@ -170,7 +177,25 @@ def _coordinate(name, body, rows, cols, symmetry, number, n_values, fail):
         mirrored = sign * data[off] if sign is not None else np.conj(data[off])
         row, col, data = np.concatenate([row, col[off]]), np.concatenate([col, row[off]]), \
             np.concatenate([data, mirrored])
-    return sp.coo_matrix((data, (row, col)), shape=(rows, cols))
+    return sp.coo_matrix((data, (row, col)), shape=(rows, cols)), side == "upper"
+
+
+def _side(name, lineno, i, j, symmetry, side, fail):
+    """The triangle an entry ``(i, j)`` of a one-triangle file lies in, checked against the
+    ``side`` of the entries before it (None: none off the diagonal yet); a skew-symmetric
+    file has no diagonal."""
+    if symmetry == "skew-symmetric" and i == j:
+        raise fail(f"{name!r} line {lineno}: entry ({i}, {j}) lies on the diagonal of a file declared "
+                   "skew-symmetric, which stores only one triangle strictly off the diagonal")
+    if i == j:
+        return side
+    here = "upper" if j > i else "lower"
+    if side is not None and here != side:
+        where, before = ("above", "below") if here == "upper" else ("below", "above")
+        raise fail(f"{name!r} line {lineno}: entry ({i}, {j}) lies {where} the diagonal of a file declared "
+                   f"{symmetry} whose entries before it lie {before} it: a one-triangle file stores one side only "
+                   "(a file holding both triangles: declare it general)")
+    return here
 
 
 def _array(name, body, rows, cols, symmetry, number, n_values, fail):

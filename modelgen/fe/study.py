@@ -632,6 +632,7 @@ class FEStability:
                              for k, (lo, hi) in self.ranges.items()}},
             "failed_applications": len(self.failed),
             # DOFs with mass decoupled from the rest (constraint rows left in?), at the default parameters
+            "notes": list(self.model.system.notes),      # matrix files read otherwise than their standard
             "decoupled": (decoupled_note(self.model.system.decoupled, self.full.matrices({}))
                           if len(self.model.system.decoupled) else None),
             "similarity": ("a law with inputs is mapped from the tribometer with the scale factor of the model's "

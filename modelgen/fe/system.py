@@ -101,7 +101,9 @@ class MatrixSystem:
         index = {name: i for i, name in enumerate(self.parameter_names)}
         self.mech_rows = np.array([index[name] for name in mech.parameters], dtype=int)
         self.law_rows = np.array([index[name] for name in spec.law.parameters], dtype=int)
-        self.matrices = _read_all(mech)
+        #: lines on how files were read otherwise than their format's standard says (cea, the FE study)
+        self.notes: list[str] = []
+        self.matrices = _read_all(mech, self.notes)
         self.n = _dimension(mech, self.matrices)
         _vector_shapes(mech, self.matrices, self.n)
         self.scalars = ScalarFunctions(mech)
@@ -501,10 +503,11 @@ def _value(v: float) -> str:
 # --------------------------------------------------------------------------- reading
 
 
-def _read_all(mech) -> dict[str, sp.csr_matrix]:
+def _read_all(mech, notes: list | None = None) -> dict[str, sp.csr_matrix]:
     out = {}
     for name, reference in mech.matrices.items():
-        out[name] = read_matrix(reference, mech.path.parent, source=str(mech.path), key=f"matrices.{name}")
+        out[name] = read_matrix(reference, mech.path.parent, source=str(mech.path), key=f"matrices.{name}",
+                                notes=notes)
     _triangles(mech, out)
     for names, sign, kind in ((mech.symmetric, 1, "symmetric"), (mech.skew, -1, "skew-symmetric")):
         for name in names:
