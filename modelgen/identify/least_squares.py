@@ -190,7 +190,10 @@ class _LeastSquares(Estimator):
             errors = np.sqrt(np.abs(np.diag(cov)))
         self.diagnostics_["condition_number"] = condition
         values = dict(zip(law.params, p.tolist()))
-        with np.errstate(divide="ignore", invalid="ignore"):
+        # a positive parameter stepped onto its bound 0 (exp of a large negative theta: 1e-300 and
+        # below) has an error that overflows against it: rel inf, flagged below with the reason
+        # ("ran onto the bound"), not numpy's overflow warning on stderr
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             rel = errors / np.abs([values[n] for n in free])
         for n, e in zip(free, rel):
             self.diagnostics_[f"rel_se_{n}"] = float(e)
