@@ -101,7 +101,9 @@ class MatrixSystem:
         index = {name: i for i, name in enumerate(self.parameter_names)}
         self.mech_rows = np.array([index[name] for name in mech.parameters], dtype=int)
         self.law_rows = np.array([index[name] for name in spec.law.parameters], dtype=int)
-        self.matrices = _read_all(mech)
+        #: lines on how files were read otherwise than their format's standard says (cea, the FE study)
+        self.notes: list[str] = []
+        self.matrices = _read_all(mech, self.notes)
         self.n = _dimension(mech, self.matrices)
         _vector_shapes(mech, self.matrices, self.n)
         self.scalars = ScalarFunctions(mech)
@@ -501,10 +503,11 @@ def _value(v: float) -> str:
 # --------------------------------------------------------------------------- reading
 
 
-def _read_all(mech) -> dict[str, sp.csr_matrix]:
+def _read_all(mech, notes: list | None = None) -> dict[str, sp.csr_matrix]:
     out = {}
     for name, reference in mech.matrices.items():
-        out[name] = read_matrix(reference, mech.path.parent, source=str(mech.path), key=f"matrices.{name}")
+        out[name] = read_matrix(reference, mech.path.parent, source=str(mech.path), key=f"matrices.{name}",
+                                notes=notes)
     _triangles(mech, out)
     for names, sign, kind in ((mech.symmetric, 1, "symmetric"), (mech.skew, -1, "skew-symmetric")):
         for name in names:
@@ -537,6 +540,34 @@ def decoupled_dofs(matrices: list, masses: list, n: int) -> np.ndarray:
     for A in masses:
         massive |= np.asarray(A.diagonal()) != 0
     return np.flatnonzero(massive & ~coupled)
+
+
+def decoupled_note(dofs, matrices) -> dict | None:
+    """What :func:`decoupled_dofs` found, for every output that reports on the model (``modelgen
+    cea``'s note on stderr, an FE study's ``results.MODEL.fe.decoupled``, its report and
+    console): ``{"dofs": [1-based], "n", "first", "eigenvalue": {"re", "im"}, "hz", "sentence"}``
+    with the first DOF's own oscillator ``m λ² + d λ + k = 0`` at the parameter set of
+    ``matrices`` (``(M, D, K)``, each a list whose first entry is that set's sparse matrix, as
+    an evaluator's ``matrices`` returns them); None when no DOF is decoupled."""
+    import math
+
+    dofs = [int(i) for i in np.asarray(dofs).ravel()]
+    if not dofs:
+        return None
+    i = dofs[0]
+    m, d, k = (float(X[0][i, i]) for X in matrices)
+    lam = np.roots([m, d, k])
+    lam = lam[np.argmax(lam.imag)]
+    sign, hz = "+-"[int(lam.imag < 0)], abs(lam.imag) / (2 * math.pi)
+    many = len(dofs) != 1
+    sentence = (f"{len(dofs)} DOF{'s' if many else ''} with mass (first: DOF {i + 1}, 1-based) "
+                f"{'are' if many else 'is'} decoupled (row and column hold only the diagonal in every "
+                f"matrix of M, D and K): each adds an oscillator's eigenvalues of its own (DOF {i + 1}: λ = "
+                f"{lam.real + 0.0:.6g} {sign} {abs(lam.imag):.6g}i, {hz:.6g} Hz); "
+                "constraint rows left in with a unit diagonal? remove those DOFs (a DOF without mass adds no "
+                "eigenvalue)")
+    return {"dofs": [j + 1 for j in dofs], "n": len(dofs), "first": i + 1,
+            "eigenvalue": {"re": float(lam.real), "im": float(abs(lam.imag))}, "hz": float(hz), "sentence": sentence}
 
 
 def one_triangle(A: sp.csr_matrix) -> str | None:
