@@ -8,7 +8,9 @@ from __future__ import annotations
 import types
 
 import numpy as np
+import pytest
 
+from modelgen.identify import admissible
 from modelgen.identify.population import fit_population
 from modelgen.uq import study
 from modelgen.uq.streams import seed_words
@@ -28,7 +30,14 @@ def _records(n=40, seed=4):
     return [AppRecord("m", i + 1, "ok", "", params=dict(zip(NAMES, est[i])), covariance=cov[i]) for i in range(n)]
 
 
-LAW = types.SimpleNamespace(params=NAMES)
+LAW = types.SimpleNamespace(params=NAMES, law=None)
+
+
+@pytest.fixture(autouse=True)
+def _law_without_admissible_region(monkeypatch):
+    """The stub law declares no ``[admissible]`` bounds (a real law's come from its file)."""
+    declared = admissible.bounds
+    monkeypatch.setattr(admissible, "bounds", lambda law: {} if law is None else declared(law))
 
 
 def _replicates(seed: int, model) -> np.ndarray:
