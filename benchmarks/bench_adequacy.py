@@ -24,6 +24,11 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 LAW_TRUE = [("hoffmann_stribeck", "stop", (3.0, 6.0)), ("hoffmann_ratestate", "steps", (0.5, 1.0, 2.0)),
             ("hoffmann_ostermeyer", "stop", (3.0, 8.0)), ("hoffmann_coulomb", "stop", (3.0, 6.0))]
+#: nominal parameters other than the law file's defaults: the Ostermeyer defaults at these
+#: stop speeds give a coefficient of 2-4 (and a contact temperature of 10^3-10^4), which the
+#: measured-coefficient check ([0, 2]) refuses; a quarter of gamma keeps it at 0.2-1.4, as
+#: ``tests/test_admissible.py`` and ``bench_stop_calibration.py`` do
+NOMINAL = {"hoffmann_ostermeyer": lambda law: {"gamma": law.defaults["gamma"] / 4.0}}
 
 
 def verdict_of(name: str, apps) -> dict:
@@ -59,8 +64,12 @@ def main() -> None:
 
     from modelgen.data import open_procedure
 
+    import modelgen
+
     for name, kind, speeds in LAW_TRUE:
-        apps, _ = law_procedure(name, kind, n_apps=args.applications, seed=args.seed, duration=10.0, speeds=speeds)
+        nominal = NOMINAL[name](modelgen.load_model(name).law) if name in NOMINAL else None
+        apps, _ = law_procedure(name, kind, n_apps=args.applications, seed=args.seed, duration=10.0, speeds=speeds,
+                                nominal=nominal)
         show("law-true", name, verdict_of(name, apps))
     spec = importlib.util.spec_from_file_location("nonlaw_rig", ROOT / "benchmarks" / "nonlaw_rig.py")
     nonlaw = importlib.util.module_from_spec(spec)

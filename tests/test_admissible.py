@@ -357,3 +357,14 @@ def test_the_ostermeyer_base_temperature_is_admissible_only_where_its_steady_coe
     assert "T0" in admissible.outside(law, {"T0": np.array([20.0, -5.0])})[1]
     valid, reason = modelgen.load_model("hoffmann_ostermeyer").evaluator().validity({"T0": [20.0, -5.0]})
     assert valid.tolist() == [True, False] and "T0 < 0" in reason[1]
+
+
+def test_beyond_bounds_names_every_determined_parameter_outside_and_skips_the_undetermined():
+    law = modelgen.load_model("hoffmann_ostermeyer").law
+    lo = {k: b[0] for k, b in admissible.bounds(law).items()}
+    assert lo["beta"] == 0.0 and lo["gamma"] == 0.0
+    # a non-identifiable fit keeps its determined estimates: beta < 0 is named, the NaN
+    # (undetermined) alpha is not judged, a parameter inside is not named
+    got = admissible.beyond_bounds(law, {"alpha": float("nan"), "beta": -1009.4, "gamma": -2.0, "delta": 0.08})
+    assert got == ["beta = -1009 < 0", "gamma = -2 < 0"]
+    assert admissible.beyond_bounds(law, {"beta": 2000.0, "gamma": 9.0}) == []

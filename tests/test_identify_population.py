@@ -561,3 +561,32 @@ def test_an_inadmissible_application_contributes_to_p_stable_given_data(monkeypa
     assert 0.05 < p0 < 0.95
     assert abs(p0 - norm.cdf((np.log(3.2) - mu_b) / sd_b)) < 0.06
     np.testing.assert_allclose(ps["expected"], np.mean(columns["p_stable_given_data"]), atol=1e-12)
+
+
+def test_a_non_identifiable_applications_estimates_outside_the_bounds_do_not_enter_the_population():
+    # before: a non-identifiable fit entered the population with every estimate it gave,
+    # those outside the law's admissible bounds too (the non-law rig file's Ostermeyer
+    # applications: beta = -1009 ... -276 < 0 with alpha, beta, gamma accepted); here its
+    # b = 40 against the bounds (0, 5) pulled the population's mean of ln b
+    from modelgen.uq.pooled import ACCURACY_FLOOR
+
+    records, y, se = _inadmissible_procedure()
+    x0 = np.exp(y[0])
+    records[0] = AppRecord("m", 1, "non-identifiable", "c not determined by the data",
+                           params={"a": float(x0[0]), "b": 40.0}, covariance=np.diag((np.array([x0[0], 40.0])
+                                                                                      * se[0]) ** 2))
+    entry = pool_records(records, ("a", "b"), bounds={"a": (0.0, np.inf), "b": (0.0, 5.0)})
+    rec = records[0]
+    assert entry["available"] and entry["n_borrowing"] == 1 and rec.borrowed == ("b",)
+    assert rec.status == "non-identifiable" and "b from the procedure's population" in rec.reason
+    # independent: the population of the others' estimates and this one's a only (by hand)
+    obs = np.ones(y.shape, dtype=bool)
+    obs[0, 1] = False
+    x = np.exp(y)
+    med = np.array([np.median(x[obs[:, j], j]) for j in range(2)])
+    var = se ** 2 + (ACCURACY_FLOOR * med[None, :]) ** 2 / x ** 2
+    m, S = _eb_by_hand(y, var, obs)
+    V = np.linalg.inv(np.linalg.inv(S) + np.diag([1.0 / var[0, 0], 0.0]))
+    mu = V @ (np.linalg.solve(S, m) + np.array([y[0, 0] / var[0, 0], 0.0]))
+    np.testing.assert_allclose(np.log([rec.params["a"], rec.params["b"]]), mu, atol=2e-3)
+    assert rec.params["b"] < 5.0

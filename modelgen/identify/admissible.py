@@ -140,6 +140,20 @@ def project(law, params: dict) -> dict:
     return out
 
 
+def beyond_bounds(law, params: dict) -> list[str]:
+    """Each finite parameter of ``params`` (name -> float, the law's units) outside the law's
+    ``[admissible]`` bounds, as a phrase (``"beta = -1009 < 0"``), in the bounds' order; a
+    parameter not given or not determined (NaN) is not judged."""
+    out = []
+    for name, (lo, hi) in _region(law)["bounds"].items():
+        value = float(params.get(name, np.nan))
+        if math.isfinite(value) and value < lo:
+            out.append(f"{name} = {value:.4g} < {lo:g}")
+        elif math.isfinite(value) and value > hi:
+            out.append(f"{name} = {value:.4g} > {hi:g}")
+    return out
+
+
 def _mark_range(out: np.ndarray, value: np.ndarray, lo: float, hi: float, what: str) -> None:
     """``out[i] = "<what> = <value> < lo"`` (or ``> hi``) where ``value[i]`` leaves [lo, hi] and
     ``out[i]`` is still "" (in place)."""

@@ -176,8 +176,19 @@ def estimate(app, law, options=None, signals: Signals | None = None) -> Estimato
     flag_bounds(est)
     if est.status_ == "ok":
         est = _require_admissible(est, app, prepared, opts, signals)
+    _note_outside(est, prepared)
     _adequacy(est, prepared, signals)
     return est
+
+
+def _note_outside(est: Estimator, law: PreparedLaw) -> None:
+    """A ``non-identifiable`` fit whose determined parameters leave the law's admissible
+    bounds says which (its status is about what it does not determine; the pooling does not
+    use those estimates, :mod:`modelgen.uq.pooled`)."""
+    beyond = admissible.beyond_bounds(law.law, est.params_) if est.status_ == "non-identifiable" else []
+    if beyond:
+        est.reason_ = (f"{est.reason_}; " if est.reason_ else "") + \
+            f"outside the law's admissible region: {', '.join(beyond)} (not used in the population)"
 
 
 def _adequacy(est: Estimator, law: PreparedLaw, signals: Signals) -> None:
@@ -491,6 +502,7 @@ def _joint(task: tuple) -> list[ApplicationFit]:
                 flag_bounds(est)
                 if est.status_ == "ok":     # the joint values are judged like any fit's
                     ests[i] = est = _require_admissible(est, app, law, options, est.signals_)
+                _note_outside(est, law)
                 _adequacy(est, law, est.signals_)
         return [est.result() for est in ests]
 

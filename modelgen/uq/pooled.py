@@ -71,6 +71,18 @@ def _judged(rec) -> bool:
     return rec.status == "inadmissible" and not rec.borrowed
 
 
+def _beyond(rec, names: tuple, bounds: dict | None) -> tuple:
+    """The parameters of ``rec``'s fit that are determined (finite) and outside ``bounds``
+    (name -> (lo, hi)): a non-identifiable fit's estimates the population does not use."""
+    out = []
+    for k in names:
+        v = float(rec.params.get(k, np.nan))
+        lo, hi = (bounds or {}).get(k, (-np.inf, np.inf))
+        if np.isfinite(v) and not lo <= v <= hi:
+            out.append(k)
+    return tuple(out)
+
+
 def _outside_bounds(rec, names: tuple, bounds: dict | None) -> tuple:
     """The parameters of ``rec``'s own fit that are not finite or outside ``bounds`` (name ->
     (lo, hi), the law's ``[admissible]`` bounds); every parameter when none is (the fit
@@ -88,7 +100,8 @@ def _outside_bounds(rec, names: tuple, bounds: dict | None) -> tuple:
 def _parameter_arrays(records, names, bounds=None):
     """Estimates (n, p), covariances (n, p, p), the applications (n,) that can enter and the
     inadmissible ones judged at their posterior (index -> the parameters they borrow): their
-    estimates of the parameters outside the bounds are not used (NaN)."""
+    estimates of the parameters outside the bounds are not used (NaN), nor a
+    non-identifiable fit's estimates outside them (also listed, index -> those parameters)."""
     n, p = len(records), len(names)
     x = np.full((n, p), np.nan)
     C = np.full((n, p, p), np.nan)
@@ -98,6 +111,8 @@ def _parameter_arrays(records, names, bounds=None):
         c = rec.covariance
         if _judged(rec):
             judged[i] = _outside_bounds(rec, names, bounds)
+        elif rec.status == "non-identifiable" and _beyond(rec, names, bounds):
+            judged[i] = _beyond(rec, names, bounds)
         usable_cov = c is not None and np.shape(c) == (p, p)
         if usable_cov and (_enters(rec) or (i in judged and len(judged[i]) < p)):
             keep = np.array([i not in judged or k not in judged[i] for k in names])
@@ -144,8 +159,10 @@ def _coefficient_arrays(records, library=None, bounds=None):
     and the inadmissible ones judged at their posterior (index -> the parameters they
     borrow), from the equation-error likelihoods; None when some ``ok`` or non-identifiable
     fit has none. An inadmissible application enters with the coefficients of the rates its
-    fit keeps inside the bounds (:func:`_rates_kept`), or none. An application whose estimate
-    is off the procedure's scale (:func:`_off_scale`) does not enter."""
+    fit keeps inside the bounds (:func:`_rates_kept`), or none; so does a non-identifiable one
+    whose determined parameters leave the bounds (listed too: index -> the parameters it
+    borrows). An application whose estimate is off the procedure's scale
+    (:func:`_off_scale`) does not enter."""
     entering = [r for r in records if _enters(r)]
     if not entering or any(r.likelihood is None or r.likelihood.get("space") != "coefficients" for r in entering):
         return None
@@ -160,14 +177,19 @@ def _coefficient_arrays(records, library=None, bounds=None):
         lk = rec.likelihood
         fits = lk is not None and lk.get("space") == "coefficients" and np.size(lk.get("estimate")) == K
         if _enters(rec) and fits:
-            x[i], C[i], enter[i] = lk["estimate"], lk["covariance"], True
+            beyond = _beyond(rec, names, bounds) if names and rec.status == "non-identifiable" else ()
+            keep = np.ones(K, dtype=bool)
+            if beyond:
+                keep, judged[i] = _rates_kept(library, K, beyond)
         elif _judged(rec):
             keep, judged[i] = _rates_kept(library, K, _outside_bounds(rec, names, bounds)) if names \
                 else (np.zeros(K, dtype=bool), ())
-            if fits and keep.any():
-                x[i] = np.where(keep, lk["estimate"], np.nan)
-                C[i] = np.where(keep[:, None] & keep[None, :], lk["covariance"], np.nan)
-                enter[i] = True
+        else:
+            continue
+        if fits and keep.any():      # the rates that give a parameter outside the bounds are not used
+            x[i] = np.where(keep, lk["estimate"], np.nan)
+            C[i] = np.where(keep[:, None] & keep[None, :], lk["covariance"], np.nan)
+            enter[i] = True
     return x, C, enter & ~_off_scale(x, enter), judged
 
 
@@ -296,12 +318,13 @@ def _in_parameters(space: str, library, mean: np.ndarray, cov: np.ndarray):
         return to_params(point), _mapped_covariance(to_params, point, cov)
 
 
-def _borrow(rec, names: tuple, theta: np.ndarray, own_data: bool = True) -> None:
+def _borrow(rec, names: tuple, theta: np.ndarray, own_data: bool = True, unused: tuple = ()) -> None:
     """Give a non-identifiable application its posterior point ``theta`` (p,) as parameters,
     recording what it borrowed from the population and that it has no model-error band.
     ``own_data`` False: none of its estimates entered (none determined, or off the
-    procedure's scale): it borrows every parameter, its posterior is the population."""
-    missing = tuple(k for k in names if not own_data or not np.isfinite(rec.params.get(k, np.nan)))
+    procedure's scale): it borrows every parameter, its posterior is the population.
+    ``unused``: parameters it determined outside the admissible bounds (borrowed too)."""
+    missing = tuple(k for k in names if not own_data or k in unused or not np.isfinite(rec.params.get(k, np.nan)))
     rec.borrowed = missing or ("none",)
     rec.params = {k: float(v) for k, v in zip(names, theta)}
     rec.grid_params = None
@@ -332,7 +355,8 @@ def _attach_posteriors(records: list, names: tuple, eligible: np.ndarray, space:
                        own_data=None, judged=None) -> tuple[int, int]:
     """Set ``posterior`` on every ``eligible`` application whose posterior is finite and let
     the non-identifiable ones borrow, and the inadmissible ones ``judged`` (index ->
-    parameters rejected) enter at their posterior (:func:`_admit`); ``own`` = (mean, cov) in
+    parameters rejected; for a non-identifiable one, those it borrows as well as the ones it
+    does not determine) enter at their posterior (:func:`_admit`); ``own`` = (mean, cov) in
     ``space``, ``params`` = (theta, theta_cov) in tribometer units, ``replicates`` = (mean,
     cov) per replicate or (None, None); ``own_data`` (n,) bool: some estimate of the
     application entered its posterior (None: all). Returns the numbers of non-identifiable
@@ -348,7 +372,7 @@ def _attach_posteriors(records: list, names: tuple, eligible: np.ndarray, space:
         if rep_mean is not None and np.all(np.isfinite(rep_mean[i])) and np.all(np.isfinite(rep_cov[i])):
             rec.posterior["replicates"] = {"mean": rep_mean[i], "cov": rep_cov[i]}
         if rec.status == "non-identifiable":
-            _borrow(rec, names, theta[i], True if own_data is None else bool(own_data[i]))
+            _borrow(rec, names, theta[i], True if own_data is None else bool(own_data[i]), judged.get(i, ()))
             n_borrowing += 1
         elif i in judged:
             _admit(rec, names, theta[i], judged[i], True if own_data is None else bool(own_data[i]))
