@@ -227,6 +227,29 @@ def print_slow(cells, basis: int) -> None:
         print(f"| {c.law} | {c.strategy} | {c.generator} | {cols[0]} | {cols[1]} | {verdict(sd, cov)} |", flush=True)
 
 
+def print_process(cells) -> None:
+    """``--process``: the standard errors with the generator's within-application error
+    (:func:`modelgen.identify.calibration.model_error_covariance`) against the truth as measured."""
+    rows = [c for c in cells if c.se_process is not None]
+    if not rows:
+        return
+    print("\nStandard errors with the generator's within-application error (the patch ramp and cycle, the "
+          "sensors' drifts within the application; `model_error_covariance`), robust SD(z) / coverage % "
+          "(estimate ± 1.96 se):\n")
+    print("| law | strategy | generator | against the target | against the truth as measured | median se ratio | "
+          "bars (as measured) |")
+    print("|---|---|---|---|---|---|---|")
+    for c in rows:
+        cols = []
+        for against in ("target", "measured"):
+            sd, cov = c.sd_z(against, process=True), c.coverage(against, process=True)
+            cols.append(" ".join(f"{n} {a:.2f}/{100 * v:.0f}" for n, a, v in zip(c.names, sd, cov)))
+        ratio = np.nanmedian(c.se_process / c.se, axis=0)
+        sd, cov = c.sd_z("measured", process=True), c.coverage("measured", process=True)
+        print(f"| {c.law} | {c.strategy} | {c.generator} | {cols[0]} | {cols[1]} | "
+              + " ".join(f"{n} {r:.2f}" for n, r in zip(c.names, ratio)) + f" | {verdict(sd, cov)} |", flush=True)
+
+
 def print_symmetric(cells) -> None:
     """The coverage of the reported intervals beside that of ``estimate ± 1.96 se``."""
     print("\nCoverage % of the reported 95 % intervals (`lo_<p>`, `hi_<p>`) against that of estimate ± 1.96 se, "
@@ -267,6 +290,9 @@ def main():
     ap.add_argument("--slow-basis", type=int, default=0,
                     help="for output error under the default generator: also the candidate standard errors "
                          "with the residual's slow structure on this many Legendre polynomials")
+    ap.add_argument("--process", action="store_true",
+                    help="for output and equation error under the drift and default generators: also the standard "
+                         "errors with the generator's within-application error (model_error_covariance)")
     ap.add_argument("--measured", choices=("rule", "fit"), default="rule",
                     help="the truth as measured: the effective-law rules (EFFECTIVE_LAWS), or the law's output-error "
                          "fit to the noise-free twin with every part at its constant level (exact where a rule is "
@@ -288,7 +314,8 @@ def main():
             extra = name in AS_MEASURED
             c = calibrate(law, strategy, generator(cell, name), seeds, decompose=extra and args.decompose,
                           slow_basis=args.slow_basis if extra and strategy == "output-error" else 0,
-                          effective=as_measured, measured_fit=args.measured == "fit")
+                          effective=as_measured, measured_fit=args.measured == "fit",
+                          process=args.process and extra and strategy != "algebraic")
             print_cell(c, time.perf_counter() - t0)
             cells.append(c)
     if "shared" in only:
@@ -305,6 +332,7 @@ def main():
     print_measured(cells)
     print_within(cells)
     print_slow(cells, args.slow_basis)
+    print_process(cells)
     print_flagged(cells)
     print_symmetric(cells + shared)
 

@@ -54,7 +54,9 @@ from .fit import output_error_start
 from .least_squares import AlgebraicLeastSquares, OutputError
 
 __all__ = ["Generator", "Cell", "calibrate", "robust_sd", "applications", "application_levels", "application_means",
-           "within_variant", "slow_misfit_covariance", "TWIN_NOISE", "SENSOR_NOISE"]
+           "within_variant", "slow_misfit_covariance", "extra_covariance", "model_error_columns",
+           "within_error_process",
+           "model_error_covariance", "TWIN_NOISE", "SENSOR_NOISE"]
 
 #: factor on every white sensor noise of the noise-free twin
 TWIN_NOISE = 1e-3
@@ -185,15 +187,18 @@ class Cell:
     #: the fits' reported 95 % intervals (``ApplicationFit.intervals``, :mod:`.intervals`), (n, k)
     lo: np.ndarray | None = None
     hi: np.ndarray | None = None
+    #: ``process``: the standard errors with the generator's within-application error
+    #: (:func:`model_error_covariance`), (n, k)
+    se_process: np.ndarray | None = None
 
     def reference(self, against: str = "target") -> np.ndarray:
         if against == "measured":
             return self.measured if self.measured is not None else np.full_like(self.truth, np.nan)
         return self.target if against == "target" else self.truth
 
-    def z(self, against: str = "target", slow: bool = False) -> np.ndarray:
+    def z(self, against: str = "target", slow: bool = False, process: bool = False) -> np.ndarray:
         ref = self.reference(against)
-        se = self.se_slow if slow else self.se
+        se = self.se_slow if slow else (self.se_process if process else self.se)
         with np.errstate(divide="ignore", invalid="ignore"):
             return (self.estimate - ref) / se
 
@@ -211,18 +216,19 @@ class Cell:
             g = np.abs(self.reference(a) - self.reference(b)) / self.se
         return np.array([np.nanmedian(col) if np.any(np.isfinite(col)) else np.nan for col in g.T])
 
-    def sd_z(self, against: str = "target", slow: bool = False) -> np.ndarray:
-        return np.array([robust_sd(col) for col in self.z(against, slow).T])
+    def sd_z(self, against: str = "target", slow: bool = False, process: bool = False) -> np.ndarray:
+        return np.array([robust_sd(col) for col in self.z(against, slow, process).T])
 
-    def coverage(self, against: str = "target", slow: bool = False, symmetric: bool = False) -> np.ndarray:
+    def coverage(self, against: str = "target", slow: bool = False, symmetric: bool = False,
+                 process: bool = False) -> np.ndarray:
         """Share of 95 % intervals covering, over the applications whose z is finite (a
         missing target is no miss: :meth:`n_finite` says how many there are): the fits'
         reported intervals (:attr:`lo`, :attr:`hi`; a NaN interval is a miss), or
-        ``estimate ± 1.96 se`` (``symmetric``, ``slow``, or a cell without intervals)."""
-        z = self.z(against, slow)
+        ``estimate ± 1.96 se`` (``symmetric``, ``slow``, ``process``, or a cell without intervals)."""
+        z = self.z(against, slow, process)
         finite = np.isfinite(z)
         with np.errstate(invalid="ignore"):
-            if symmetric or slow or self.lo is None:
+            if symmetric or slow or process or self.lo is None:
                 inside = np.abs(z) <= 1.959964
             else:
                 ref = self.reference(against)
@@ -312,7 +318,8 @@ def _se(est, names) -> np.ndarray:
 
 
 def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, twin: bool = True,
-              decompose: bool = False, slow_basis: int = 0, effective=None, measured_fit: bool = False) -> Cell:
+              decompose: bool = False, slow_basis: int = 0, effective=None, measured_fit: bool = False,
+              process: bool = False) -> Cell:
     """Fit every application of the procedures of ``seeds`` and (``twin``) of their
     noise-free twins (without: the target and the truth as measured are NaN).
 
@@ -328,7 +335,9 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
     ``decompose``: also fit the twin's variants of :data:`WITHIN_VARIANTS` (how far each
     part of the within-application variation moves the fit from the truth as measured);
     ``slow_basis`` > 0: also the standard errors of :func:`slow_misfit_covariance` with
-    that many Legendre polynomials (output error only)."""
+    that many Legendre polynomials (output error only); ``process``: also the standard errors
+    with the generator's within-application error (:func:`model_error_covariance`, output
+    error only)."""
     law = prepare(law)
     names = tuple(p for p in law.params if p not in law.fixed and p not in law.shared)
     rows = {k: [] for k in _ROWS}
@@ -348,18 +357,24 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
                 flagged.extend(_reported_z(est, names, [float(np.asarray(noisy.params[n])[i]) for n in names]))
                 continue
             _append(rows, gaps, *_application_row(est, law, strategy, names, context, i, still, slow_basis,
-                                                  list(gaps), effective, measured_fit))
+                                                  list(gaps), effective, measured_fit, process))
         if progress:
             progress(seed)
-    arrays = {k: np.array(v, dtype=np.float64).reshape(-1, 4 if k == "levels" else len(names))
-              for k, v in rows.items()}
+    arrays = _arrays(rows, len(names), {"se_slow": slow_basis, "se_process": process})
     return Cell(law.name, strategy, generator.name, names, arrays["estimate"], arrays["se"], arrays["truth"],
                 arrays["target"], n_fits, len(seeds), np.array(flagged, dtype=np.float64), arrays["measured"],
                 arrays["levels"], {k: np.array(v, dtype=np.float64).reshape(-1, len(names)) for k, v in gaps.items()},
-                arrays["se_slow"] if slow_basis else None, arrays["lo"], arrays["hi"])
+                arrays["se_slow"], arrays["lo"], arrays["hi"], arrays["se_process"])
 
 
-_ROWS = ("estimate", "se", "truth", "target", "measured", "levels", "se_slow", "lo", "hi")
+def _arrays(rows: dict, k: int, optional: dict) -> dict:
+    """The rows of :func:`calibrate` as arrays (n, k) (``levels`` (n, 4)); the ``optional``
+    ones (name -> asked for) None where not asked for."""
+    out = {name: np.array(v, dtype=np.float64).reshape(-1, 4 if name == "levels" else k) for name, v in rows.items()}
+    return {name: (None if not optional.get(name, True) else v) for name, v in out.items()}
+
+
+_ROWS = ("estimate", "se", "truth", "target", "measured", "levels", "se_slow", "lo", "hi", "se_process")
 
 
 def _append(rows: dict, gaps: dict, row: dict, gap: dict) -> None:
@@ -370,7 +385,7 @@ def _append(rows: dict, gaps: dict, row: dict, gap: dict) -> None:
 
 
 def _application_row(est, law, strategy, names, context, i, still, slow_basis, variants,
-                     effective, measured_fit=False) -> tuple[dict, dict]:
+                     effective, measured_fit=False, process=False) -> tuple[dict, dict]:
     """One ok application's row of :func:`calibrate` (``_ROWS``) and its ``variants``' gaps;
     ``context``: (noisy procedure, twin procedure or None, application levels or None)."""
     noisy, twin_proc, levels = context
@@ -389,7 +404,8 @@ def _application_row(est, law, strategy, names, context, i, still, slow_basis, v
            "lo": [limits[n][0] for n in names], "hi": [limits[n][1] for n in names],
            "target": target, "measured": measured,
            "levels": [levels[k][i] for k in ("m", "d", "c", "m_within")] if levels else [np.nan] * 4,
-           "se_slow": _slow_se(est, names, slow_basis) if slow_basis else nan}
+           "se_slow": _slow_se(est, names, slow_basis) if slow_basis else nan,
+           "se_process": _process_se(est, names, noisy, i) if process else nan}
     gaps = {}
     for variant in variants:
         ref = _twin_fit(within_variant(variant, still, twin_proc, levels, i), law, strategy, est)
@@ -427,6 +443,21 @@ def within_variant(variant: str, still, twin, levels, i: int):
     return dataclasses.replace(still, mu=mu, temperature=temperature)
 
 
+def extra_covariance(est, B: np.ndarray, variances) -> np.ndarray:
+    """The covariance (of the fit's unknowns, its transformed parameters first) that an
+    error ``B c`` in the fit's residual rows adds, ``c`` independent coefficients of
+    ``variances`` (q,): the sandwich of :func:`.covariance.sandwich` with the meat
+    ``JᵀB diag(variances) BᵀJ`` (the same pseudo-inverse as the fit's own covariance).
+    ``B`` (m, q): the error's columns, weighted like the residual rows."""
+    from .covariance import sandwich
+
+    sol = est.solution_
+    J = np.asarray(sol.J, dtype=np.float64)
+    JB = J.T @ np.asarray(B, dtype=np.float64)
+    meat = (JB * np.asarray(variances, dtype=np.float64)[None, :]) @ JB.T
+    return sandwich(J, np.asarray(sol.r, dtype=np.float64), rcond=est.options.rcond, meat=meat)[0]
+
+
 def slow_misfit_covariance(est, basis: int) -> np.ndarray | None:
     """Candidate (not used by the fits): the covariance of an output-error fit's free
     unknowns (its transformed parameters) with the residual's *slow* structure counted as a
@@ -435,7 +466,7 @@ def slow_misfit_covariance(est, basis: int) -> np.ndarray | None:
     method of moments from the residual's components on them, which the fit's own Jacobian
     has not absorbed (``u = Bᵀr``, ``E uᵀu = σ² tr G + s² tr G²``, ``G = Bᵀ(I − P)B``, σ²
     the white level from the residual's first differences). Adds ``s² H⁺ JᵀB BᵀJ H⁺`` to the
-    fit's covariance. None where the fit has no residual layout."""
+    fit's covariance (:func:`extra_covariance`). None where the fit has no residual layout."""
     from .trend import trend_basis
 
     sol = getattr(est, "solution_", None)
@@ -446,7 +477,7 @@ def slow_misfit_covariance(est, basis: int) -> np.ndarray | None:
     n_out = len(est.law.outputs)
     P = trend_basis(r.size // n_out, basis) * present[:, None]
     Hp = np.linalg.pinv(J.T @ J)
-    extra = np.zeros((J.shape[1], J.shape[1]))
+    columns, variances = [], []
     for o in range(n_out):
         B = np.zeros((r.size, basis))
         B[o::n_out] = P
@@ -454,16 +485,162 @@ def slow_misfit_covariance(est, basis: int) -> np.ndarray | None:
         u = B.T @ r
         diff = np.diff(r[o::n_out][present])
         white = (1.4826 * np.median(np.abs(diff - np.median(diff)))) ** 2 / 2.0
-        s2 = max(0.0, (u @ u - white * np.trace(G)) / np.trace(G @ G))
-        JB = J.T @ B
-        extra += s2 * Hp @ JB @ JB.T @ Hp
-    return extra
+        columns.append(B)
+        variances.append(np.full(basis, max(0.0, (u @ u - white * np.trace(G)) / np.trace(G @ G))))
+    return extra_covariance(est, np.hstack(columns), np.concatenate(variances))
 
 
-def _slow_se(est, names, basis: int) -> list:
-    """Standard errors of ``names`` with :func:`slow_misfit_covariance` added (NaN without)."""
-    extra = slow_misfit_covariance(est, basis) if est.covariance_ is not None else None
-    if extra is None:
+#: period nodes over which the patch cycle's covariance is averaged (its period is uniform
+#: between ``cycle_period_min`` and ``cycle_period_max``)
+CYCLE_PERIODS = 16
+
+
+def _weighted_centre(x: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``x`` less its ``w``-weighted mean (the part a constant level does not fold in)."""
+    return x - (w @ x) / max(float(np.sum(w)), 1e-300)
+
+
+def within_error_process(proc, i: int, samples: np.ndarray, mu: np.ndarray, count=None) -> dict:
+    """The generator's *within-application* error of application ``i`` (0-based) of procedure
+    ``proc`` on its samples ``samples`` (sample indices, may be fractional: a grid's nodes),
+    as ``column -> (values (len(samples), q), variances (q,))``: the measured column
+    ``"mu"`` or ``"temperature"`` carries ``values @ c``, c independent of those variances.
+    ``mu``: the coefficient at the samples (the error is relative to it); ``count``: each
+    sample's weight in the application's means (a grid node's window size; None: 1).
+
+    What the truth as measured (:func:`application_levels`) does not fold in, each centred
+    on the level that is folded in:
+
+    * the patch memory's ramp ``μ (m₁ − m₀) (s − s̄)``, s the fraction of the application,
+      s̄ its μ²-weighted mean; ``m₁ − m₀`` the increment of the AR(1) memory, variance
+      ``2 σ² (1 − ρ)``;
+    * the patch cycle ``μ a sin(2π t/P + φ)``, φ uniform, P uniform over
+      [``cycle_period_min``, ``cycle_period_max``] (averaged over :data:`CYCLE_PERIODS`
+      nodes), ``a = cycle_amplitude · U(0.5, 1.5) · (mean power / patch_power)^exponent``:
+      a sine and a cosine column per period node, each of variance ``E a² / 2 / nodes``;
+    * the COF sensor's random walk within the application: its slope over the procedure's
+      node spacing, increment variance ``mu_drift² · 6N/(N² − 1)`` (the walk of N = n + 1
+      nodes is scaled to that standard deviation), centred on the mean offset;
+    * the temperature sensor's drift ``temperature_drift · t / total time`` within the
+      application: *systematic*, one column of variance 1 — its known size counted as an
+      error of either sign."""
+    spec, plan = proc.spec, proc.plan
+    samples = np.asarray(samples, dtype=np.float64)
+    count = np.ones(samples.size) if count is None else np.asarray(count, dtype=np.float64)
+    t_rel = samples * plan.dt                                    # s from the application's start
+    t_abs = float(np.asarray(proc.measured["time"][i])[0]) + t_rel
+    total = float(plan.t_start[-1] + plan.n_samples[-1] * plan.dt)
+    me, noise = spec.model_error, spec.noise
+    cols, variances = [], []
+    if proc.model_error:
+        w = count * mu * mu
+        cols.append(mu * _weighted_centre(samples / plan.n_samples[i], w))
+        variances.append(2.0 * me.memory_sigma ** 2 * (1.0 - me.memory_correlation))
+        power = float(np.asarray(proc.per_application["mean_power"])[i])
+        a2 = me.cycle_amplitude ** 2 * 13.0 / 12.0 * (power / me.patch_power) ** (2.0 * me.patch_power_exponent)
+        for period in np.linspace(me.cycle_period_min, me.cycle_period_max, CYCLE_PERIODS):
+            for f in (np.sin, np.cos):
+                cols.append(mu * _weighted_centre(f(2.0 * np.pi * t_rel / period), w))
+                variances.append(a2 / 2.0 / CYCLE_PERIODS)
+    nodes = plan.n + 1                                           # of the COF sensor's random walk
+    cols.append(_weighted_centre(t_abs * plan.n / total, count))
+    variances.append(noise.mu_drift ** 2 * 6.0 * nodes / (nodes ** 2 - 1))
+    temperature = _weighted_centre(noise.temperature_drift * t_abs / total, count)
+    return {"mu": (np.stack(cols, axis=1), np.asarray(variances)),
+            "temperature": (temperature[:, None], np.ones(1))}
+
+
+def model_error_columns(est, proc, i: int):
+    """The generator's within-application error (:func:`within_error_process`) in the
+    residual rows of the output-error fit ``est`` of application ``i`` (0-based) of procedure
+    ``proc``, as columns ``B`` (m, q) with independent coefficients of ``variances`` (q,)
+    (:func:`extra_covariance`), or None (no residual layout). μ is the fit's target (the
+    window means of the measured COF), the samples the grid's nodes; every column is
+    weighted like the residual rows (``W_``)."""
+    if getattr(est, "solution_", None) is None or getattr(est, "W_", None) is None:
+        return None
+    outputs = list(est.law.outputs)
+    grid, m = est.grid_, est.solution_.r.size
+    where = {est.law.column(name): o for o, name in enumerate(outputs)}
+    if "mu" not in where and "temperature" not in where:
+        return None
+    mu = est.y_[where["mu"]] if "mu" in where else np.ones(grid.size)
+    process = within_error_process(proc, i, grid.time, mu, np.maximum(grid.hi - grid.lo, 0))
+    cols, variances = [], []
+    for column, o in where.items():
+        if column not in process:
+            continue
+        values, v = process[column]
+        B = np.zeros((m, values.shape[1]))
+        B[o::len(outputs)] = est.W_[o][:, None] * values
+        cols.append(B)
+        variances.append(v)
+    return np.hstack(cols), np.concatenate(variances)
+
+
+def model_error_covariance(est, proc, i: int) -> np.ndarray | None:
+    """The covariance of the output-error fit's unknowns (transformed parameters first) with
+    the generator's within-application error counted (:func:`model_error_columns`): the
+    fit's own sandwich (:func:`.covariance.sandwich`, its noise meat) on the residual
+    *cleaned* of that error's component — the part of ``r`` on the columns the Jacobian has
+    not absorbed, which the noise meat would otherwise take for coloured sensor noise
+    (the patch cycle shows in the Ostermeyer residual) — plus the covariance the error adds
+    (:func:`extra_covariance`). None without a residual layout."""
+    from .covariance import sandwich
+
+    columns = model_error_columns(est, proc, i)
+    if columns is None:
+        return None
+    B, variances = columns
+    sol = est.solution_
+    J, r = np.asarray(sol.J, dtype=np.float64), np.asarray(sol.r, dtype=np.float64)
+    Q, _ = np.linalg.qr(J)
+    left = B - Q @ (Q.T @ B)                                # the columns J has not absorbed
+    c, *_ = np.linalg.lstsq(left, r, rcond=None)
+    clean = r - left @ c
+    noise = est._noise_layout(clean)
+    cov = sandwich(J, clean, est._time_index(clean), est.options.rcond, noise=noise)[0]
+    return cov + extra_covariance(est, B, variances)
+
+
+def _equation_error_process_se(est, names, proc, i: int) -> list:
+    """Standard errors of ``names`` of the equation-error fit ``est`` with the generator's
+    within-application error (:func:`within_error_process` on the application's samples, μ
+    the measured COF) in its meat: the same fit again with ``model_error`` set
+    (:func:`.noise.equation_error_meat`). NaN where the samples are not the generator's."""
+    signals = est.signals_
+    mu = signals.raw("mu")
+    if mu.size != proc.plan.n_samples[i]:
+        return [np.nan] * len(names)
+    process = within_error_process(proc, i, np.arange(mu.size), mu)
+    law = est.law
+    again = EquationError(law)
+    again.model_error = {v: process[law.column(v)] for v in law.library.variables if law.column(v) in process}
+    return _se(again.fit(signals.app, signals), names)
+
+
+def _process_se(est, names, proc, i: int) -> list:
+    """Standard errors of ``names`` with the generator's within-application error: from
+    :func:`model_error_covariance` for output error, :func:`_equation_error_process_se` for
+    equation error (NaN for another strategy)."""
+    if est.covariance_ is None:
+        return [np.nan] * len(names)
+    if isinstance(est, EquationError):
+        return _equation_error_process_se(est, names, proc, i)
+    cov = model_error_covariance(est, proc, i)
+    if cov is None:
+        return [np.nan] * len(names)
+    free = list(est.transform_.names)
+    k = len(free)
+    factor = est.transform_.jacobian_factor(est.solution_.theta[:k])
+    cov = cov[:k, :k] * factor[:, None] * factor[None, :]
+    return [float(np.sqrt(abs(cov[free.index(n), free.index(n)]))) for n in names]
+
+
+def _extra_se(est, names, extra) -> list:
+    """Standard errors of ``names`` with the covariance ``extra`` of the fit's unknowns
+    (:func:`extra_covariance`) added (NaN without)."""
+    if extra is None or est.covariance_ is None:
         return [np.nan] * len(names)
     free = list(est.transform_.names)
     k = len(free)
@@ -475,6 +652,11 @@ def _slow_se(est, names, basis: int) -> list:
         i, j = est.law.params.index(n), free.index(n)
         out.append(float(np.sqrt(abs(cov[i, i]) + extra[j, j])))
     return out
+
+
+def _slow_se(est, names, basis: int) -> list:
+    """Standard errors of ``names`` with :func:`slow_misfit_covariance` added (NaN without)."""
+    return _extra_se(est, names, slow_misfit_covariance(est, basis) if est.covariance_ is not None else None)
 
 
 def application_means(proc, i: int) -> dict:

@@ -384,6 +384,11 @@ class EquationError(Estimator):
     """TVR + known-structure regression (every state measured). See the module doc."""
 
     strategy = "equation-error"
+    #: variable -> (columns (n, q), variances (q,)): a known error process in that measured
+    #: column besides its white noise, counted in the standard errors
+    #: (:func:`.noise.equation_error_meat`; the calibration's generator knows its own,
+    #: :func:`.calibration.within_error_process`); None: the sensor noise alone
+    model_error: dict | None = None
 
     def fit(self, application, signals=None) -> EquationError:
         signals = self._start(application, signals)
@@ -422,7 +427,7 @@ class EquationError(Estimator):
         smoothers, noise, colour = self._noise(signals, values)
         slopes = library_slopes(lib, fitted_values, smoothers, noise)
         meat = equation_error_meat(lib, fitted_values, coefs, fitted_derivs, rows, smoothers, noise, signals.dt,
-                                   colour, slopes)
+                                   colour, slopes, self.model_error)
         coefficient_cov = coefficient_covariance(regressions, np.flatnonzero(rows), opts.rcond, meat)
         # the regressors' noise's bias (errors in variables), removed to first order
         eiv, eiv_jacobians = regressor_noise_bias(lib, fitted_values, coefs, rows, smoothers, noise, signals.dt,

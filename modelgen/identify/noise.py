@@ -101,7 +101,8 @@ def _bounded(lib, values: dict) -> bool:
 
 
 def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.ndarray, smoothers: dict,
-                        noise: dict, dt: float, colour: dict | None = None, slopes: dict | None = None) -> np.ndarray:
+                        noise: dict, dt: float, colour: dict | None = None, slopes: dict | None = None,
+                        process: dict | None = None) -> np.ndarray:
     """Covariance (K, K) of the stacked scores of every rate from the columns' white noise.
 
     ``lib``: the known-structure library; ``values``: variable -> smoothed (n,); ``coefs``:
@@ -109,7 +110,11 @@ def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.n
     regression rows; ``smoothers``: variable -> (H banded (3, n), weights (n,) or None);
     ``noise``: variable -> σ (per sample, the column's units); ``colour``: variable -> lag-1
     correlation φ of its noise taken as AR(1) (missing or 0: white); ``slopes``:
-    :func:`library_slopes` (None: computed here).
+    :func:`library_slopes` (None: computed here); ``process``: variable -> (columns (n, q),
+    variances (q,)) of a known error in that measured column besides its white noise, ``columns @
+    c`` with independent ``c`` of those variances (the generator's within-application model
+    error, :func:`.calibration.within_error_process`): it adds ``(P_sᵀ E) V (P_sᵀ E)ᵀ`` with
+    ``P_s = W_s H_s⁻¹ B_s`` before the white noise's colouring.
     """
     if slopes is None:
         slopes = library_slopes(lib, values, smoothers, noise)
@@ -124,10 +129,10 @@ def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.n
     offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
     K = int(offsets[-1])
     meat = np.zeros((K, K))
-    for name, (H, weights) in smoothers.items():
+    process = process or {}
+    for name in _propagated(smoothers, values, noise, process):
+        H, weights = smoothers[name]
         sigma = noise.get(name, 0.0)
-        if not sigma > 0 or name not in values:
-            continue
         B = np.zeros((n, K))
         for j, state in enumerate(lib.states):
             block = B[:, offsets[j]:offsets[j + 1]]
@@ -144,10 +149,28 @@ def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.n
         P = solve_banded(H, B)
         if weights is not None:
             P = weights[:, None] * P
+        meat += _process_meat(P, process.get(name))
         phi = (colour or {}).get(name, 0.0)
         P = coloured(P, phi) if phi > 0 else P
         meat += sigma * sigma * (P.T @ P)
     return meat
+
+
+def _propagated(smoothers: dict, values: dict, noise: dict, process: dict) -> list:
+    """The smoothed variables whose column's error reaches the scores: white noise
+    (``noise`` > 0) or a known error process."""
+    return [name for name in smoothers if name in values and (noise.get(name, 0.0) > 0 or name in process)]
+
+
+def _process_meat(P: np.ndarray, process) -> np.ndarray | float:
+    """The scores' covariance from a known error ``columns @ c`` (``process`` = (columns (n,
+    q), variances (q,)) of c, or None: 0) in a column whose noise reaches the scores as
+    ``Pᵀ n``."""
+    if process is None:
+        return 0.0
+    columns, variances = process
+    PE = P.T @ np.asarray(columns, dtype=np.float64)
+    return (PE * np.asarray(variances, dtype=np.float64)[None, :]) @ PE.T
 
 
 def gradient_transpose(X: np.ndarray, dt: float) -> np.ndarray:
