@@ -291,7 +291,7 @@ def main():
                     help="for output error under the default generator: also the candidate standard errors "
                          "with the residual's slow structure on this many Legendre polynomials")
     ap.add_argument("--process", action="store_true",
-                    help="for output and equation error under the drift and default generators: also the standard "
+                    help="under the drift and default generators: also the standard "
                          "errors with the generator's within-application error (model_error_covariance)")
     ap.add_argument("--measured", choices=("rule", "fit"), default="rule",
                     help="the truth as measured: the effective-law rules (EFFECTIVE_LAWS), or the law's output-error "
@@ -315,7 +315,7 @@ def main():
             c = calibrate(law, strategy, generator(cell, name), seeds, decompose=extra and args.decompose,
                           slow_basis=args.slow_basis if extra and strategy == "output-error" else 0,
                           effective=as_measured, measured_fit=args.measured == "fit",
-                          process=args.process and extra and strategy != "algebraic")
+                          process=args.process and extra)
             print_cell(c, time.perf_counter() - t0)
             cells.append(c)
     if "shared" in only:

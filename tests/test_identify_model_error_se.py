@@ -183,3 +183,24 @@ def test_equation_error_process_meat_of_identity_columns_is_the_white_noise_meat
                                                  {name: (np.eye(n), np.full(n, sigma ** 2))})
         np.testing.assert_allclose(moved, reference, rtol=1e-9, atol=1e-12 * np.abs(reference).max())
         assert np.abs(reference).max() > 0
+
+
+def test_model_error_columns_of_algebraic_least_squares_span_the_generated_error():
+    """Stribeck stops (algebraic least squares, one residual row per sample): the same
+    columns at every sample reproduce the generated within-application error of the COF."""
+    from modelgen.identify.base import prepare
+    from modelgen.identify.calibration import TWIN_NOISE, _fit
+
+    params = {"mu_s": (0.5, 0.05), "mu_k": (0.38, 0.05), "v_s": (0.5, 0.10)}
+    g = Generator("default", str(models_dir() / "stribeck.toml"), "stops", params, {}, True, applications=2)
+    proc, twin = g.generate(1001), g.generate(1001, TWIN_NOISE)
+    levels = application_levels(proc, twin)
+    est = _fit(applications(proc)[1], prepare(load_model("hoffmann_stribeck").law), "algebraic")
+    assert est.status_ == "ok"
+    B, variances = model_error_columns(est, proc, 1)
+    assert B.shape == (est.solution_.r.size, 2 + 2 * 16)
+    law_mu = np.asarray(proc.truth["mu_law"][1])
+    drift = np.asarray(twin.measured["mu"][1]) - np.asarray(twin.truth["mu"][1])
+    rows = est.W_[0] * (np.asarray(proc.truth["mu"][1]) - law_mu * (1 + levels["m"][1]) + drift - levels["d"][1])
+    c, *_ = np.linalg.lstsq(B, rows, rcond=None)
+    assert np.linalg.norm(rows - B @ c) < 0.01 * np.linalg.norm(rows)

@@ -34,6 +34,14 @@ Two truths are compared:
   remains between it and ``target`` is the part that varies within the application (the
   patch ramp and cycles, the drifts' slopes) and what the law cannot absorb.
 
+Against the truth as measured, what varies within the application (the patch ramp and
+cycle, the sensors' drifts within it) is an error of the estimate: random from
+application to application, absorbed into the parameters, invisible in the residual.
+``calibrate(..., process=True)`` also gives the standard errors that contain it, from the
+generator's own description of the process (:func:`within_error_process`,
+:func:`model_error_covariance`; equation error through
+:func:`.noise.equation_error_meat`).
+
 The per-cell numbers are :class:`Cell`; :func:`calibrate` runs one cell, ``
 benchmarks/bench_fit_calibration.py`` prints the table.
 """
@@ -552,34 +560,39 @@ def within_error_process(proc, i: int, samples: np.ndarray, mu: np.ndarray, coun
 
 def model_error_columns(est, proc, i: int):
     """The generator's within-application error (:func:`within_error_process`) in the
-    residual rows of the output-error fit ``est`` of application ``i`` (0-based) of procedure
-    ``proc``, as columns ``B`` (m, q) with independent coefficients of ``variances`` (q,)
-    (:func:`extra_covariance`), or None (no residual layout). μ is the fit's target (the
-    window means of the measured COF), the samples the grid's nodes; every column is
-    weighted like the residual rows (``W_``)."""
+    residual rows of the least-squares fit ``est`` (output error, algebraic least squares)
+    of application ``i`` (0-based) of procedure ``proc``, as columns ``B`` (m, q) with
+    independent coefficients of ``variances`` (q,) (:func:`extra_covariance`), or None (no
+    residual layout). μ is the fit's target (output error: the window means of the
+    measured COF on the grid's nodes; algebraic: the measured COF at every sample); every
+    column is weighted like the residual rows (``W_``)."""
     if getattr(est, "solution_", None) is None or getattr(est, "W_", None) is None:
         return None
-    outputs = list(est.law.outputs)
-    grid, m = est.grid_, est.solution_.r.size
-    where = {est.law.column(name): o for o, name in enumerate(outputs)}
+    m = est.solution_.r.size
+    grid = getattr(est, "grid_", None)
+    if grid is None:                    # algebraic least squares: the coefficient at every sample
+        where, samples, count, y = {"mu": 0}, np.arange(est.W_.shape[1]), est.W_[0] > 0, np.atleast_2d(est.y_)
+    else:
+        where = {est.law.column(name): o for o, name in enumerate(est.law.outputs)}
+        samples, count, y = grid.time, np.maximum(grid.hi - grid.lo, 0), est.y_
     if "mu" not in where and "temperature" not in where:
         return None
-    mu = est.y_[where["mu"]] if "mu" in where else np.ones(grid.size)
-    process = within_error_process(proc, i, grid.time, mu, np.maximum(grid.hi - grid.lo, 0))
+    mu = y[where["mu"]] if "mu" in where else np.ones(samples.size)
+    process = within_error_process(proc, i, samples, mu, count)
     cols, variances = [], []
     for column, o in where.items():
         if column not in process:
             continue
         values, v = process[column]
         B = np.zeros((m, values.shape[1]))
-        B[o::len(outputs)] = est.W_[o][:, None] * values
+        B[o::est.W_.shape[0]] = est.W_[o][:, None] * values
         cols.append(B)
         variances.append(v)
     return np.hstack(cols), np.concatenate(variances)
 
 
 def model_error_covariance(est, proc, i: int) -> np.ndarray | None:
-    """The covariance of the output-error fit's unknowns (transformed parameters first) with
+    """The covariance of the least-squares fit's unknowns (transformed parameters first) with
     the generator's within-application error counted (:func:`model_error_columns`): the
     fit's own sandwich (:func:`.covariance.sandwich`, its noise meat) on the residual
     *cleaned* of that error's component — the part of ``r`` on the columns the Jacobian has
@@ -621,8 +634,8 @@ def _equation_error_process_se(est, names, proc, i: int) -> list:
 
 def _process_se(est, names, proc, i: int) -> list:
     """Standard errors of ``names`` with the generator's within-application error: from
-    :func:`model_error_covariance` for output error, :func:`_equation_error_process_se` for
-    equation error (NaN for another strategy)."""
+    :func:`model_error_covariance` for output error and algebraic least squares,
+    :func:`_equation_error_process_se` for equation error."""
     if est.covariance_ is None:
         return [np.nan] * len(names)
     if isinstance(est, EquationError):

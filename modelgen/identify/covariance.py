@@ -38,7 +38,10 @@ What it covers: the scatter of the estimate around the parameters that the same 
 to the same application without its random measurement error would give (the pseudo-true
 value of an M-estimator). A constant offset within one application — a sensor's drift, a
 pad-memory offset of the coefficient that the law does not contain — is indistinguishable
-from a parameter and is not in it (docs/identification.md, *Standard errors*).
+from a parameter and is not in it (docs/identification.md, *Standard errors*). A known
+error process besides the noise (the generator's within-application model error) enters
+as a known ``meat`` (``sandwich(..., meat=JᵀB V BᵀJ)``,
+:func:`modelgen.identify.calibration.extra_covariance`).
 """
 
 from __future__ import annotations
