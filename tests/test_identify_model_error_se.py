@@ -204,3 +204,25 @@ def test_model_error_columns_of_algebraic_least_squares_span_the_generated_error
     rows = est.W_[0] * (np.asarray(proc.truth["mu"][1]) - law_mu * (1 + levels["m"][1]) + drift - levels["d"][1])
     c, *_ = np.linalg.lstsq(B, rows, rcond=None)
     assert np.linalg.norm(rows - B @ c) < 0.01 * np.linalg.norm(rows)
+
+
+@pytest.mark.slow
+def test_the_cof_walk_increment_variance_is_the_generators():
+    """The generator scales its COF random walk to ``mu_drift`` over the procedure's N = n + 1
+    nodes, so an increment's variance is ``mu_drift² E[ξ²/S²]`` (``walk_increment_variance``),
+    not ``mu_drift² / E[S²] = 6N/(N² − 1)``: over the walks of 100 procedures of 6
+    applications the mean squared increment agrees with the former (measured 1.24 over 400
+    procedures, against 1.245 and 0.875)."""
+    from modelgen.data import synth
+    from modelgen.identify.calibration import walk_increment_variance
+
+    law = models_dir() / "ratestate.toml"
+    steps = []
+    for seed in range(100):
+        gen = synth._generator(6, seed, None, 100.0, False, "none", None, "velocity_steps", law, None)
+        steps.append(np.diff(gen.mu_walk) / gen.spec.noise.mu_drift)
+    squares = np.array(steps) ** 2
+    pooled, se = squares.mean(), squares.mean(axis=1).std() / np.sqrt(squares.shape[0])
+    expected = float(np.mean(walk_increment_variance(7)))
+    assert abs(pooled - expected) < 3 * se, (pooled, expected, se)
+    assert abs(pooled - 6 * 7 / 48) > 3 * se

@@ -49,6 +49,7 @@ benchmarks/bench_fit_calibration.py`` prints the table.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import tempfile
 from dataclasses import dataclass, field
@@ -63,7 +64,7 @@ from .least_squares import AlgebraicLeastSquares, OutputError
 
 __all__ = ["Generator", "Cell", "calibrate", "robust_sd", "applications", "application_levels", "application_means",
            "within_variant", "slow_misfit_covariance", "extra_covariance", "model_error_columns",
-           "within_error_process",
+           "within_error_process", "walk_increment_variance",
            "model_error_covariance", "TWIN_NOISE", "SENSOR_NOISE"]
 
 #: factor on every white sensor noise of the noise-free twin
@@ -508,6 +509,21 @@ def _weighted_centre(x: np.ndarray, w: np.ndarray) -> np.ndarray:
     return x - (w @ x) / max(float(np.sum(w)), 1e-300)
 
 
+@functools.lru_cache(maxsize=32)
+def walk_increment_variance(nodes: int, draws: int = 100_000) -> np.ndarray:
+    """``E[ξ_j² / S²]`` (nodes − 1,) for the generator's COF drift: a random walk of
+    ``nodes`` values ``w = cumsum(ξ)``, ξ standard normal, scaled to the standard deviation
+    ``S`` over its values (``modelgen.data.synth``), so its j-th increment has variance
+    ``mu_drift² E[ξ_j²/S²]`` — above ``mu_drift² / E[S²]`` = ``6N/(N² − 1)`` (the scaling
+    divides by a small S as often as by a large one: N = 7, 1.20–1.31 against 0.875), the
+    first and last increments most. A Monte Carlo of that construction (seeded, ``draws``;
+    relative standard error about 0.4 %)."""
+    rng = np.random.default_rng(nodes)
+    xi = rng.standard_normal((draws, nodes))
+    s2 = np.cumsum(xi, axis=1).var(axis=1)
+    return np.mean(xi[:, 1:] ** 2 / s2[:, None], axis=0)
+
+
 def within_error_process(proc, i: int, samples: np.ndarray, mu: np.ndarray, count=None) -> dict:
     """The generator's *within-application* error of application ``i`` (0-based) of procedure
     ``proc`` on its samples ``samples`` (sample indices, may be fractional: a grid's nodes),
@@ -527,8 +543,9 @@ def within_error_process(proc, i: int, samples: np.ndarray, mu: np.ndarray, coun
       nodes), ``a = cycle_amplitude · U(0.5, 1.5) · (mean power / patch_power)^exponent``:
       a sine and a cosine column per period node, each of variance ``E a² / 2 / nodes``;
     * the COF sensor's random walk within the application: its slope over the procedure's
-      node spacing, increment variance ``mu_drift² · 6N/(N² − 1)`` (the walk of N = n + 1
-      nodes is scaled to that standard deviation), centred on the mean offset;
+      node spacing, increment variance ``mu_drift²`` times :func:`walk_increment_variance`
+      (the walk of N = n + 1 nodes is scaled to that standard deviation), centred on the
+      mean offset;
     * the temperature sensor's drift ``temperature_drift · t / total time`` within the
       application: *systematic*, one column of variance 1 — its known size counted as an
       error of either sign."""
@@ -550,9 +567,8 @@ def within_error_process(proc, i: int, samples: np.ndarray, mu: np.ndarray, coun
             for f in (np.sin, np.cos):
                 cols.append(mu * _weighted_centre(f(2.0 * np.pi * t_rel / period), w))
                 variances.append(a2 / 2.0 / CYCLE_PERIODS)
-    nodes = plan.n + 1                                           # of the COF sensor's random walk
     cols.append(_weighted_centre(t_abs * plan.n / total, count))
-    variances.append(noise.mu_drift ** 2 * 6.0 * nodes / (nodes ** 2 - 1))
+    variances.append(noise.mu_drift ** 2 * walk_increment_variance(plan.n + 1)[min(i, plan.n - 1)])
     temperature = _weighted_centre(noise.temperature_drift * t_abs / total, count)
     return {"mu": (np.stack(cols, axis=1), np.asarray(variances)),
             "temperature": (temperature[:, None], np.ones(1))}
