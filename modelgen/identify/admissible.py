@@ -219,17 +219,26 @@ def _column(values, k: int) -> np.ndarray:
     return np.broadcast_to(np.asarray(values, dtype=np.float64), (k,))
 
 
-def _batched_steady(law, rates, p: list, u: list, x0: np.ndarray, iterations: int = 30) -> np.ndarray:
+def _batched_steady(law, rates, p: list, u: list, x0: np.ndarray, iterations: int = 30,
+                    groups: np.ndarray | None = None) -> np.ndarray:
     """The law's steady states (n_states, K) at K input points ``u`` (n_inputs lists of (K,)) by
     damped Newton from ``x0`` (n_states, K), every point at once with the law's symbolic
     Jacobian; NaN at a point where it does not converge or stops at a point that is not a root
     (:func:`modelgen.lawsim.steady.is_root_batch`: the rates decay along an asymptote, or their
-    Jacobian is singular there)."""
+    Jacobian is singular there).
+
+    ``groups`` (K,) ints 0..G-1 (None: one group): the points of G independent problems
+    (:func:`steady_coefficients_many`: one application's parameters ``p``, given per point,
+    and points each), each iterating exactly as it would alone: a group stops when every one
+    of its points has converged, the others go on (a singular Newton matrix: the
+    pseudo-inverse for its group's points, as alone)."""
     _, jacobian, _ = _functions(law)
     n, k = x0.shape
     if jacobian is None:
         return np.full((n, k), np.nan)
     x = x0.copy()
+    gid = np.zeros(k, dtype=np.int64) if groups is None else np.asarray(groups, dtype=np.int64)
+    n_groups = int(gid.max()) + 1 if k else 0
 
     def residual(z):
         return np.array([_column(f, k) for f in rates(*p, *u, *z)])
@@ -239,29 +248,54 @@ def _batched_steady(law, rates, p: list, u: list, x0: np.ndarray, iterations: in
 
     f = residual(x)
     for _ in range(iterations):
-        if np.all(small(x, f)):
+        done = np.ones(n_groups, dtype=bool)
+        np.logical_and.at(done, gid, np.all(small(x, f), axis=0))
+        live = ~done[gid]
+        if not live.any():
             break
         J = np.array([[_column(v, k) for v in row] for row in jacobian(*p, *u, *x)]).transpose(2, 0, 1)
-        ok = np.all(np.isfinite(J), axis=(1, 2)) & np.all(np.isfinite(f), axis=0)
-        dx = np.zeros_like(x)
-        if ok.any():
-            try:
-                dx[:, ok] = -np.linalg.solve(J[ok], f[:, ok].T[..., None])[..., 0].T
-            except np.linalg.LinAlgError:
-                dx[:, ok] = -np.einsum("kij,jk->ik", np.linalg.pinv(J[ok]), f[:, ok])
-        step = np.ones(k)
-        for _ in range(20):     # halve the step where it does not lower |f| (a log argument stepped below 0)
-            trial = x + step * dx
-            g = residual(trial)
-            worse = ~(np.sum(g ** 2, axis=0) <= np.sum(f ** 2, axis=0)) & (step > 1e-6) & ok
-            if not worse.any():
-                break
-            step[worse] *= 0.5
-        x, f = trial, g
+        ok = np.all(np.isfinite(J), axis=(1, 2)) & np.all(np.isfinite(f), axis=0) & live
+        trial, g = _damped_step(residual, x, f, _newton_step(J, f, ok, gid), ok)
+        x, f = np.where(live, trial, x), np.where(live, g, f)
     converged = np.all(np.isfinite(x), axis=0) & np.all(small(x, f), axis=0)
     converged &= _roots(jacobian, residual, p, u, x, k)
     x[:, ~converged] = np.nan
     return x
+
+
+def _newton_step(J: np.ndarray, f: np.ndarray, ok: np.ndarray, groups: np.ndarray) -> np.ndarray:
+    """The Newton step (n, K) ``-J⁻¹ f`` at the points ``ok`` (zero elsewhere); where a matrix
+    is singular, by the pseudo-inverse for every point of its group (``groups`` (K,), as
+    :func:`_batched_steady` takes them: the step each group takes alone)."""
+    dx = np.zeros_like(f)
+    if not ok.any():
+        return dx
+    try:
+        dx[:, ok] = -np.linalg.solve(J[ok], f[:, ok].T[..., None])[..., 0].T
+        return dx
+    except np.linalg.LinAlgError:
+        pass
+    for g in np.unique(groups[ok]):
+        mine = ok & (groups == g)
+        try:
+            dx[:, mine] = -np.linalg.solve(J[mine], f[:, mine].T[..., None])[..., 0].T
+        except np.linalg.LinAlgError:
+            dx[:, mine] = -np.einsum("kij,jk->ik", np.linalg.pinv(J[mine]), f[:, mine])
+    return dx
+
+
+def _damped_step(residual, x: np.ndarray, f: np.ndarray, dx: np.ndarray, ok: np.ndarray):
+    """``(x + s dx, residual there)`` with the step ``s`` halved (at most 20 times, per point
+    ``ok``) where it does not lower |f| (a log argument stepped below 0)."""
+    step = np.ones(x.shape[1])
+    for _ in range(20):
+        trial = x + step * dx
+        g = residual(trial)
+        worse = ~(np.sum(g ** 2, axis=0) <= np.sum(f ** 2, axis=0)) & (step > 1e-6) & ok
+        if not worse.any():
+            break
+        step[worse] *= 0.5
+    return trial, g
 
 
 def _roots(jacobian, residual, p: list, u: list, x: np.ndarray, k: int) -> np.ndarray:
@@ -294,9 +328,17 @@ def steady_coefficients(law, params: dict, inputs: dict, states: dict | None = N
     p = [float(params.get(s, law.defaults.get(s, np.nan))) for s in pnames]
     u = [_column(inputs.get(s, np.nan), k) for s in unames]
     x = np.array([_column(float((states or {}).get(s, 1.0)), k) for s in snames]).reshape(-1, k)
+    return _steady_values(law, coefficient, rates, p, u, x, k, snames)
+
+
+def _steady_values(law, coefficient, rates, p: list, u: list, x: np.ndarray, k: int, snames,
+                   groups: np.ndarray | None = None) -> np.ndarray:
+    """The real coefficient (k,) at the steady states from ``x`` (NaN where not found, complex
+    or not finite): :func:`steady_coefficients` after its arguments (``groups``:
+    :func:`_batched_steady`'s)."""
     with np.errstate(all="ignore"):
         if rates is not None:
-            x = _batched_steady(law, rates, p, u, x)
+            x = _batched_steady(law, rates, p, u, x, groups=groups)
         value = np.asarray(coefficient(*p, *u, *x), dtype=np.complex128) if x.size or not snames \
             else np.full(k, np.nan)
     value = np.broadcast_to(value, (k,))
@@ -305,19 +347,66 @@ def steady_coefficients(law, params: dict, inputs: dict, states: dict | None = N
     return real
 
 
+def steady_coefficients_many(law, jobs: list) -> list | None:
+    """:func:`steady_coefficients` of several parameter sets, each at its own input points:
+    ``jobs`` a list of ``(params, inputs, states)``; the list of their results, computed
+    together (one Newton iteration over every point of every job, each job stopping as it
+    would alone, a singular Newton matrix by the pseudo-inverse for its job: the same numbers
+    as one by one), or None where the root test's solve raises (as :func:`steady_coefficients`
+    then does for some job: solve them one by one). The fit's check of a group of
+    applications (:func:`modelgen.identify.fit._steady_checks`): alone, the Python around the
+    iteration costs more than its arithmetic (some twenty points per application)."""
+    coefficient, rates, (pnames, unames, snames) = _coefficient_functions(law)
+    sizes = [max([np.size(v) for v in inputs.values()] or [1]) for _, inputs, _ in jobs]
+    if coefficient is None:
+        return [np.full(k, np.nan) for k in sizes]
+    if not jobs:
+        return []
+    k = int(sum(sizes))
+    groups = np.repeat(np.arange(len(jobs)), sizes)
+    p = [np.repeat([float(params.get(s, law.defaults.get(s, np.nan))) for params, _, _ in jobs], sizes)
+         for s in pnames]
+    u = [np.concatenate([_column(inputs.get(s, np.nan), m) for (_, inputs, _), m in zip(jobs, sizes)])
+         for s in unames]
+    x = np.array([np.concatenate([_column(float((states or {}).get(s, 1.0)), m)
+                                  for (_, _, states), m in zip(jobs, sizes)]) for s in snames]).reshape(-1, k)
+    try:
+        values = _steady_values(law, coefficient, rates, p, u, x, k, snames, groups)
+    except np.linalg.LinAlgError:
+        return None
+    return np.split(values, np.cumsum(sizes)[:-1])
+
+
 def steady_coefficient(law, params: dict, inputs: dict, states: dict | None = None) -> float:
     """:func:`steady_coefficients` at one input point (name -> value)."""
     return float(steady_coefficients(law, params, inputs, states)[0])
 
 
-def unphysical(law, params: dict, inputs: dict, states: dict | None = None, along=None) -> list[str]:
+def steady_points(inputs: dict | None) -> dict | None:
+    """The input points (name -> (K,)) at which :func:`unphysical` takes the steady coefficient
+    of ``inputs`` (its argument): those where every input is finite; None when it takes none
+    (no inputs, or the first point, the mean inputs, not finite)."""
+    if inputs is None:
+        return None
+    points = {k: np.atleast_1d(np.asarray(v, dtype=np.float64)) for k, v in inputs.items()}
+    k = max([v.size for v in points.values()] or [1])
+    finite = np.all([np.broadcast_to(np.isfinite(v), (k,)) for v in points.values()], axis=0) if points \
+        else np.ones(k, dtype=bool)
+    if not finite[0]:
+        return None
+    return {name: np.broadcast_to(v, (k,))[finite] for name, v in points.items()}
+
+
+def unphysical(law, params: dict, inputs: dict, states: dict | None = None, along=None,
+               steady: np.ndarray | None = None) -> list[str]:
     """What a fitted law breaks of what every friction law must meet, whatever its file
     declares: its coefficient of friction finite and within :func:`coefficient_range`
     along the application (``along``: the fitted coefficient at the application's samples)
     and at its steady state at every input point of ``inputs`` (name -> (K,): first the
     application's mean inputs, where it must be finite, then inputs it visited, where it may
     be undefined but not finite outside the range; ``states``: a start for the steady
-    state). One phrase each (empty: physical)."""
+    state; ``steady``: the steady coefficients at :func:`steady_points` of ``inputs`` computed
+    already, :func:`steady_coefficients_many`). One phrase each (empty: physical)."""
     lo, hi = coefficient_range(law)
     out = []
     if along is not None and np.size(along):
@@ -328,16 +417,10 @@ def unphysical(law, params: dict, inputs: dict, states: dict | None = None, alon
             low, high = (seen.min(), seen.max()) if seen.size else (np.nan, np.nan)
             out.append(f"the fitted coefficient of friction leaves [{lo:g}, {hi:g}] along the application "
                        f"(from {low:.4g} to {high:.4g}; {int(bad.sum())} of {a.size} trace samples outside)")
-    if inputs is None:
+    points = steady_points(inputs)
+    if points is None:
         return out
-    points = {k: np.atleast_1d(np.asarray(v, dtype=np.float64)) for k, v in inputs.items()}
-    k = max([v.size for v in points.values()] or [1])
-    finite = np.all([np.broadcast_to(np.isfinite(v), (k,)) for v in points.values()], axis=0) if points \
-        else np.ones(k, dtype=bool)
-    if not finite[0]:
-        return out
-    points = {name: np.broadcast_to(v, (k,))[finite] for name, v in points.items()}
-    mu = steady_coefficients(law, params, points, states)
+    mu = steady_coefficients(law, params, points, states) if steady is None else steady
     # the first point (the mean inputs) must have a finite steady coefficient; elsewhere a law
     # may be undefined (the ageing law at rest) but never finite and outside the range
     bad = ~(np.isfinite(mu) & (mu >= lo) & (mu <= hi))

@@ -158,8 +158,14 @@ def estimate(app, law, options=None, signals: Signals | None = None) -> Estimato
     """The fitted estimator of one application (the strategy of :func:`choose_strategy`)."""
     prepared = prepare(law)
     opts = FitOptions.coerce(options)
-    strategy = choose_strategy(prepared, opts)
     signals = signals if signals is not None else Signals(app, opts.average_step)
+    est = _fitted(app, prepared, opts, signals)
+    return _checked(est, app, prepared, opts, signals, _steady_checks(prepared, [(est, signals)])[0])
+
+
+def _fitted(app, prepared: PreparedLaw, opts: FitOptions, signals: Signals) -> Estimator:
+    """:func:`estimate` up to the admissibility check, which :func:`_checked` makes."""
+    strategy = choose_strategy(prepared, opts)
     if strategy in SIMULATING and _equation_error_possible(prepared):
         start = output_error_start(EquationError(prepared, opts).fit(app, signals))
         est = STRATEGIES[strategy](prepared, opts, start=start).fit(app, signals)
@@ -174,8 +180,15 @@ def estimate(app, law, options=None, signals: Signals | None = None) -> Estimato
         est = _bounded(app, prepared, opts, signals, est)
     _require_finite(est)
     flag_bounds(est)
+    return est
+
+
+def _checked(est: Estimator, app, prepared: PreparedLaw, opts: FitOptions, signals: Signals,
+             check: _Check | None) -> Estimator:
+    """:func:`estimate` after :func:`_fitted`: the admissibility check of an ``ok`` fit
+    (``check``: what it reads, :func:`_steady_checks`) and the adequacy statistics."""
     if est.status_ == "ok":
-        est = _require_admissible(est, app, prepared, opts, signals)
+        est = _require_admissible(est, app, prepared, opts, signals, check)
     _adequacy(est, prepared, signals)
     return est
 
@@ -206,15 +219,53 @@ def _state_hint(law: PreparedLaw, signals: Signals) -> dict:
     return out
 
 
-def _require_admissible(est: Estimator, app, law: PreparedLaw, options: FitOptions, signals: Signals) -> Estimator:
+@dataclasses.dataclass
+class _Check:
+    """What the admissibility check of one fit reads of its application (:func:`_check_of`):
+    the mean inputs, the measured states' means (a start for the steady state), the input
+    points visited, and the fit's steady coefficients there (None: computed in the check)."""
+
+    inputs: dict
+    hint: dict
+    visited: dict
+    steady: np.ndarray | None = None
+
+
+def _check_of(law: PreparedLaw, signals: Signals) -> _Check:
+    return _Check(_operating_inputs(law, signals), _state_hint(law, signals), _visited_inputs(law, signals))
+
+
+def _steady_checks(law: PreparedLaw, fits: list) -> list:
+    """The :class:`_Check` of each of several fits of one law (``fits``: ``(estimator,
+    signals)``), the steady coefficients of every ``ok`` fit at the inputs its application
+    visited computed together (:func:`.admissible.steady_coefficients_many`: the same
+    numbers as one by one, where the Python around the Newton iteration of one application's
+    twenty points cost more than its arithmetic, 3-5 % of the default study's fits); None
+    for a fit that is not ``ok`` (it is not checked)."""
+    checks = [_check_of(law, signals) if est.status_ == "ok" else None for est, signals in fits]
+    jobs, where = [], []
+    for i, ((est, _), check) in enumerate(zip(fits, checks)):
+        points = admissible.steady_points(check.visited) if check is not None else None
+        if points is not None:
+            jobs.append((est.params_, points, check.hint))
+            where.append(i)
+    if len(jobs) > 1:
+        values = admissible.steady_coefficients_many(law.law, jobs)
+        for i, mu in zip(where, values or ()):
+            checks[i].steady = mu
+    return checks
+
+
+def _require_admissible(est: Estimator, app, law: PreparedLaw, options: FitOptions, signals: Signals,
+                        check: _Check) -> Estimator:
     """``ok`` only inside the law file's ``[admissible]`` region and with what every friction
     law must meet (:func:`.admissible.unphysical`: the fitted coefficient within its range
     along the application and at the steady state at the mean inputs), declared or not. An
     equation-error fit outside is refitted by output error from a start inside the bounds
     (which keeps one-signed parameters on their side); a fit that stays outside is
     ``inadmissible`` with what it breaks."""
-    inputs, hint, visited = _operating_inputs(law, signals), _state_hint(law, signals), _visited_inputs(law, signals)
-    broken = _broken(est, law, inputs, hint, visited)
+    inputs, hint, visited = check.inputs, check.hint, check.visited
+    broken = _broken(est, law, inputs, hint, visited, check.steady)
     if not broken:
         return est
     if est.strategy_ == "equation-error" and law.states:
@@ -240,13 +291,16 @@ def _require_admissible(est: Estimator, app, law: PreparedLaw, options: FitOptio
     return est
 
 
-def _broken(est: Estimator, law: PreparedLaw, inputs: dict, hint: dict, visited: dict) -> list[str]:
+def _broken(est: Estimator, law: PreparedLaw, inputs: dict, hint: dict, visited: dict,
+            steady: np.ndarray | None = None) -> list[str]:
     """What the fitted ``est`` breaks: the declared region (relax at the mean ``inputs``),
     then every friction law's checks on its coefficient (along its simulated trace and at
-    the steady state at the ``visited`` inputs)."""
+    the steady state at the ``visited`` inputs; ``steady``: its values there, computed
+    already)."""
+    along = _fitted_coefficient(est, law)
     broken = admissible.violations(law.law, est.params_, inputs, hint, skip=law.fixed) \
         if admissible.table(law.law) else []
-    return broken + admissible.unphysical(law.law, est.params_, visited, hint, _fitted_coefficient(est, law))
+    return broken + admissible.unphysical(law.law, est.params_, visited, hint, along, steady=steady)
 
 
 #: windows of an application over which its inputs are averaged for the steady-coefficient check
@@ -397,24 +451,52 @@ def fit_applications(apps, laws: dict, options=None, finish=None) -> list[dict]:
 
 
 def _fit_each(apps, laws: dict, opts: FitOptions, finish) -> list[dict]:
+    """Every law fitted to every application, a group of applications (:func:`_groups`) at a
+    time: their signals smooth together, then every fit up to its admissibility check
+    (:func:`_fitted`), the checks of each law's fits together (:func:`_steady_checks`), and
+    each fit completed and finished, in order (the same records as one by one)."""
     out = []
-    for app, signals in _smoothed_together(apps, opts.average_step):
-        row = {}
-        for name, law in laws.items():
-            lacking = _absent_columns(app, law)
-            if lacking:
-                record = failed(int(app.id), law, lacking, diagnostics=signals.reader)
-                row[name] = finish(name, _FailedEstimator(law, opts, record)) if finish is not _result else record
-                continue
-            try:
-                row[name] = finish(name, estimate(app, law, opts, signals))
-            except UserError:
-                raise
-            except Exception as exc:  # one bad application must not stop the procedure
-                record = _exception_record(law, int(app.id), exc)
-                row[name] = finish(name, _FailedEstimator(law, opts, record)) if finish is not _result else record
-        out.append(row)
+    prepared = {name: prepare(law) for name, law in laws.items()}
+    for pairs in _groups(apps, opts.average_step):
+        fitted = [{name: _first_stage(app, law, prepared[name], opts, signals) for name, law in laws.items()}
+                  for app, signals in pairs]
+        checks = {}
+        for name in laws:
+            mine = [(i, row[name]) for i, row in enumerate(fitted) if isinstance(row[name], Estimator)]
+            found = _steady_checks(prepared[name], [(est, pairs[i][1]) for i, est in mine])
+            checks.update({(i, name): check for (i, _), check in zip(mine, found)})
+        for i, ((app, signals), row_fits) in enumerate(zip(pairs, fitted)):
+            row = {}
+            for name, law in laws.items():
+                stage = row_fits[name]
+                if not isinstance(stage, Estimator):     # the record of a fit that could not start or raised
+                    row[name] = finish(name, _FailedEstimator(law, opts, stage)) if finish is not _result else stage
+                    continue
+                try:
+                    row[name] = finish(name, _checked(stage, app, prepared[name], opts, signals,
+                                                      checks.get((i, name))))
+                except UserError:
+                    raise
+                except Exception as exc:  # one bad application must not stop the procedure
+                    record = _exception_record(law, int(app.id), exc)
+                    row[name] = finish(name, _FailedEstimator(law, opts, record)) if finish is not _result else record
+            out.append(row)
     return out
+
+
+def _first_stage(app, law, prepared: PreparedLaw, opts: FitOptions, signals: Signals):
+    """One application's fit of ``law`` (``prepared``) up to its admissibility check: the
+    estimator of :func:`_fitted`, or the failed record (a column the law reads is absent,
+    or the fit raised)."""
+    lacking = _absent_columns(app, law)
+    if lacking:
+        return failed(int(app.id), law, lacking, diagnostics=signals.reader)
+    try:
+        return _fitted(app, prepared, opts, signals)
+    except UserError:
+        raise
+    except Exception as exc:  # one bad application must not stop the procedure
+        return _exception_record(law, int(app.id), exc)
 
 
 #: applications whose signals smooth together (:meth:`Signals.together`) when fitted in
@@ -422,10 +504,10 @@ def _fit_each(apps, laws: dict, opts: FitOptions, finish) -> list[dict]:
 TOGETHER = 16
 
 
-def _smoothed_together(apps, average_step: float | None = None):
-    """``(application, Signals)`` pairs, in order, the signals of up to :data:`TOGETHER`
-    consecutive applications smoothing together (the same numbers as alone); ``apps`` may be
-    a stream (read :data:`TOGETHER` at a time)."""
+def _groups(apps, average_step: float | None = None):
+    """Lists of ``(application, Signals)`` pairs, in order, of up to :data:`TOGETHER`
+    consecutive applications whose signals smooth together (the same numbers as alone);
+    ``apps`` may be a stream (read :data:`TOGETHER` at a time)."""
     from itertools import islice
 
     it = iter(apps)
@@ -433,7 +515,7 @@ def _smoothed_together(apps, average_step: float | None = None):
         group = list(islice(it, TOGETHER))
         if not group:
             return
-        yield from zip(group, Signals.together(group, average_step))
+        yield list(zip(group, Signals.together(group, average_step)))
 
 
 def _absent_columns(app, law: PreparedLaw) -> str:
@@ -490,7 +572,8 @@ def _joint(task: tuple) -> list[ApplicationFit]:
                 _require_finite(est)
                 flag_bounds(est)
                 if est.status_ == "ok":     # the joint values are judged like any fit's
-                    ests[i] = est = _require_admissible(est, app, law, options, est.signals_)
+                    ests[i] = est = _require_admissible(est, app, law, options, est.signals_,
+                                                         _check_of(law, est.signals_))
                 _adequacy(est, law, est.signals_)
         return [est.result() for est in ests]
 
