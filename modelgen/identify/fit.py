@@ -456,14 +456,14 @@ def _fit_each(apps, laws: dict, opts: FitOptions, finish) -> list[dict]:
     (:func:`_fitted`), the checks of each law's fits together (:func:`_steady_checks`), and
     each fit completed and finished, in order (the same records as one by one)."""
     out = []
-    prepared = {name: prepare(law) for name, law in laws.items()}
+    prepared = {}          # name -> the prepared law, once the first application can be fitted with it
     for pairs in _groups(apps, opts.average_step):
-        fitted = [{name: _first_stage(app, law, prepared[name], opts, signals) for name, law in laws.items()}
+        fitted = [{name: _first_stage(app, name, law, prepared, opts, signals) for name, law in laws.items()}
                   for app, signals in pairs]
         checks = {}
         for name in laws:
             mine = [(i, row[name]) for i, row in enumerate(fitted) if isinstance(row[name], Estimator)]
-            found = _steady_checks(prepared[name], [(est, pairs[i][1]) for i, est in mine])
+            found = _steady_checks(prepared[name], [(est, pairs[i][1]) for i, est in mine]) if mine else []
             checks.update({(i, name): check for (i, _), check in zip(mine, found)})
         for i, ((app, signals), row_fits) in enumerate(zip(pairs, fitted)):
             row = {}
@@ -484,15 +484,18 @@ def _fit_each(apps, laws: dict, opts: FitOptions, finish) -> list[dict]:
     return out
 
 
-def _first_stage(app, law, prepared: PreparedLaw, opts: FitOptions, signals: Signals):
-    """One application's fit of ``law`` (``prepared``) up to its admissibility check: the
-    estimator of :func:`_fitted`, or the failed record (a column the law reads is absent,
-    or the fit raised)."""
+def _first_stage(app, name: str, law, prepared: dict, opts: FitOptions, signals: Signals):
+    """One application's fit of ``law`` up to its admissibility check: the estimator of
+    :func:`_fitted`, or the failed record (a column the law reads is absent, or the fit
+    raised). ``prepared``: name -> prepared law, where the law is prepared once (as
+    :func:`estimate` does, only for an application it is fitted to)."""
     lacking = _absent_columns(app, law)
     if lacking:
         return failed(int(app.id), law, lacking, diagnostics=signals.reader)
     try:
-        return _fitted(app, prepared, opts, signals)
+        if name not in prepared:
+            prepared[name] = prepare(law)
+        return _fitted(app, prepared[name], opts, signals)
     except UserError:
         raise
     except Exception as exc:  # one bad application must not stop the procedure
