@@ -80,3 +80,32 @@ def test_small_files_leave_no_entry(monkeypatch, tmp_path):
     synthesize(path, n_applications=3, seed=5, duration=4.0, rate=100.0, schedule="drags")
     open_procedure(path)
     assert _entries(path) == []
+
+
+@pytest.mark.parametrize("artefacts", ["none", "realistic"])
+def test_analysed_applications_own_writable_copies_though_the_rows_are_read_as_they_lie(tmp_path, artefacts):
+    """``applications()`` reads an application's rows as they lie in the file's batch
+    (``iter_runs(owned=False)``: views of the Parquet buffers where a column has no nulls;
+    the preparation copies the loaded phase, one copy of the samples instead of two),
+    and still yields arrays of its own: writable, sharing no memory with the batch; every
+    row (``analysed=False``) owned too and equal to the rows as read."""
+    path = tmp_path / "proc.parquet"
+    synthesize(path, n_applications=6, seed=5, duration=4.0, rate=100.0, schedule="drags", artefacts=artefacts)
+    proc = open_procedure(path)
+    views = list(R.iter_runs(proc.path, proc.format, proc.columns, owned=False))
+    owned = list(R.iter_runs(proc.path, proc.format, proc.columns))
+    assert len(views) == len(owned) == 6
+    if artefacts == "none":       # numbers without nulls: views of the batch's buffers, not copies
+        assert all(v[k].base is not None for _, v, _ in views for k in R.SIGNALS)
+    for (i, v, r), (j, o, s) in zip(views, owned):
+        assert (i, r) == (j, s) and all(np.array_equal(v[k], o[k], equal_nan=True) for k in R.SIGNALS)
+        assert all(o[k].base is None and o[k].flags.writeable and not np.shares_memory(o[k], v[k])
+                   for k in R.SIGNALS)
+    for analysed in (True, False):
+        apps = list(proc.applications(analysed=analysed))
+        for app, (_, raw, _) in zip(apps, views):
+            for k in R.SIGNALS:
+                x = getattr(app, k)
+                assert x.flags.writeable and not np.shares_memory(x, raw[k])
+                if not analysed:
+                    assert np.array_equal(x, raw[k], equal_nan=True)

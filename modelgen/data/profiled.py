@@ -110,7 +110,8 @@ class ProfiledProcedure(Procedure):
     def __repr__(self) -> str:
         return f"ProfiledProcedure({self.profile.name!r}, {len(self.files)} file(s), {len(self.index)} applications)"
 
-    def _runs(self) -> Iterator[tuple[int, dict, int]]:
+    def _runs(self, owned: bool = True) -> Iterator[tuple[int, dict, int]]:
+        """(id, arrays, first line) of every application (its own arrays, whatever ``owned``)."""
         for app_id, arrays, lines, *_ in self._pieces():
             yield app_id, arrays, lines.first
 

@@ -1019,10 +1019,14 @@ def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
         raise DataFileError("no data rows", source=str(path))
 
 
-def iter_runs(path: Path, fmt: str, mapping: dict[str, str]) -> Iterator[tuple[int, dict, int]]:
+def iter_runs(path: Path, fmt: str, mapping: dict[str, str], owned: bool = True) -> Iterator[tuple[int, dict, int]]:
     """Yield (application id, column -> float64 (n,), first row) for each application.
 
-    Raises DataFileError when the file, its columns or the application ids are wrong.
+    ``owned`` (default): the arrays are this application's own, writable; False: where the
+    application lies in one batch of the file, read-only views of it (for a caller that
+    copies what it keeps, :func:`~.validate.apply_preparation`: one copy of the samples
+    instead of two). Raises DataFileError when the file, its columns or the application ids
+    are wrong.
     """
     batches = _parquet_batches(path, mapping) if fmt == "parquet" else _csv_batches(path, mapping)
     pending: list[dict] = []
@@ -1037,7 +1041,7 @@ def iter_runs(path: Path, fmt: str, mapping: dict[str, str]) -> Iterator[tuple[i
             app_id = int(ids[lo])
             if app_id != current:
                 if current is not None:
-                    yield current, _concat(pending), start
+                    yield current, _concat(pending, owned), start
                 if app_id <= last:
                     split = app_id in seen
                     what = (f"rows of application {app_id} are not contiguous: it appears again"
@@ -1054,13 +1058,14 @@ def iter_runs(path: Path, fmt: str, mapping: dict[str, str]) -> Iterator[tuple[i
             pending.append({name: batch[name][lo:hi] for name in SIGNALS})
         row0 += len(ids)
     if current is not None:
-        yield current, _concat(pending), start
+        yield current, _concat(pending, owned), start
 
 
-def _concat(parts: list[dict]) -> dict:
-    """One application's arrays, owned and writable (not views into a read-only batch)."""
+def _concat(parts: list[dict], owned: bool = True) -> dict:
+    """One application's arrays, owned and writable (not views into a read-only batch); with
+    ``owned`` False, the batch's own arrays where it lies in one."""
     if len(parts) == 1:
-        return {k: np.array(v, dtype=np.float64) for k, v in parts[0].items()}
+        return {k: np.array(v, dtype=np.float64) for k, v in parts[0].items()} if owned else dict(parts[0])
     return {name: np.concatenate([p[name] for p in parts]) for name in SIGNALS}
 
 
@@ -1216,9 +1221,10 @@ class Procedure:
         if sum(a.n_samples for a in self.index) >= INDEX_CACHE_MIN_ROWS:
             _store_index(self.path, self.columns, self.options, self.index, self.sha256)
 
-    def _runs(self) -> Iterator[tuple[int, dict, int]]:
-        """(id, column -> float64 (n,), first row) of every application, streamed from the file."""
-        return iter_runs(self.path, self.format, self.columns)
+    def _runs(self, owned: bool = True) -> Iterator[tuple[int, dict, int]]:
+        """(id, column -> float64 (n,), first row) of every application, streamed from the file
+        (``owned``: as :func:`iter_runs`)."""
+        return iter_runs(self.path, self.format, self.columns, owned)
 
     def __repr__(self) -> str:
         return f"Procedure({str(self.path)!r}, {len(self.index)} applications)"
@@ -1255,7 +1261,8 @@ class Procedure:
         ``analysed`` (default): the loaded phase as prepared (missing samples NaN, time
         complete, offset subtracted if asked); ``False``: every row as in the file.
         """
-        for summary, (app_id, arrays, first_row) in zip(self.index, self._runs()):
+        # analysed: apply_preparation copies the loaded phase, so the rows are read as they lie
+        for summary, (app_id, arrays, first_row) in zip(self.index, self._runs(owned=not analysed)):
             if (app_id, first_row, len(arrays["time"])) != (summary.id, summary.first_row, summary.n_samples):
                 raise DataFileError(f"the file changed since it was opened (application {app_id} at row {first_row} "
                                     f"has {len(arrays['time'])} rows; the index has application {summary.id} at row "
