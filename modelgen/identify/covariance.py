@@ -45,6 +45,15 @@ from __future__ import annotations
 
 import numpy as np
 
+
+def column_norms(X: np.ndarray) -> np.ndarray:
+    """The Euclidean norm of each column of a float64 matrix ``X`` (m, k): ``numpy.linalg.norm(X,
+    axis=0)``, the same operations (``sqrt(add.reduce(X * X, axis=0))``, the same numbers to the
+    bit) without its argument handling and its copy of ``X`` by ``conj``: the column
+    normalisation of every regression of the fits (4 calls per fit, 3.4 % of the default
+    study's identification by py-spy, most of it that handling and copy)."""
+    return np.sqrt(np.add.reduce(X * X, axis=0))
+
 __all__ = ["sandwich", "scores", "long_run", "bandwidth", "noise_meat", "noise_autocovariance", "clean", "HUBER_C"]
 
 
@@ -333,7 +342,7 @@ def sandwich(J: np.ndarray, r: np.ndarray, time_index=None, rcond: float = 1e-9,
     J = np.asarray(J, dtype=np.float64)
     r = np.asarray(r, dtype=np.float64)
     m, k = J.shape
-    norms = np.linalg.norm(J, axis=0)
+    norms = column_norms(J)
     norms = np.where(norms > 0, norms, 1.0)
     Jn = J / norms
     U, s, Vt = np.linalg.svd(Jn, full_matrices=False)

@@ -43,7 +43,7 @@ from . import intervals as _intervals
 from . import library as _library
 from . import tvr as _tvr
 from .base import Estimator, _weights, downsample
-from .covariance import sandwich
+from .covariance import column_norms, sandwich
 from .gauss_newton import correlation_time
 from .noise import equation_error_meat, library_slopes, regressor_noise_bias
 
@@ -175,7 +175,7 @@ def _regress(lib, j: int, values: dict, target: np.ndarray, rows: slice, rcond: 
 def _solve(Theta: np.ndarray, y: np.ndarray, rcond: float):
     """Least squares ``Theta ξ ≈ y`` on column-normalised ``Theta`` (m, k), singular values
     below ``rcond`` of the largest dropped: ``(ξ (k,), s, Vt, good)``."""
-    norms = np.linalg.norm(Theta, axis=0)
+    norms = column_norms(Theta)
     norms = np.where(norms > 0, norms, 1.0)
     U, s, Vt = np.linalg.svd(Theta / norms, full_matrices=False)
     good = s > rcond * s[0]
@@ -187,7 +187,7 @@ def _normal_solve(Theta: np.ndarray, y: np.ndarray, rcond: float) -> np.ndarray:
     """:func:`_solve`'s coefficients by the normal equations of the column-normalised
     ``Theta`` (eigenvalues below ``rcond²`` dropped): a tenth of the cost, for a fit that
     only has to be close (the law whose signal the smoothers' bias is evaluated on)."""
-    norms = np.linalg.norm(Theta, axis=0)
+    norms = column_norms(Theta)
     norms = np.where(norms > 0, norms, 1.0)
     X = Theta / norms
     return np.linalg.pinv(X.T @ X, rcond=max(rcond**2, 1e-15), hermitian=True) @ (X.T @ y) / norms

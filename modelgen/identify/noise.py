@@ -38,6 +38,8 @@ standard error, docs/identification.md *Standard errors*).
 from __future__ import annotations
 
 import numpy as np
+
+from .covariance import column_norms
 from .library import monomials
 from .tvr import gradient_matrix, noise_band, solve_banded
 
@@ -255,7 +257,7 @@ def normal_pseudo_solver(T: np.ndarray, rcond: float):
     """``b -> pinv(TᵀT) b`` for the regressors ``T`` (n, k), on the Gram matrix of their
     columns scaled to unit norm (cut at ``max(rcond², 1e-15)``) and scaled back; ``b`` (k,)
     or (k, m)."""
-    norms = np.linalg.norm(T, axis=0)
+    norms = column_norms(T)
     norms = np.where(norms > 0, norms, 1.0)
     gram = (T / norms).T @ (T / norms)
     tol = max(rcond**2, 1e-15)
