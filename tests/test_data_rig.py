@@ -388,14 +388,14 @@ def test_fit_failing_every_application_writes_the_table_then_stops(tmp_path, cap
     from modelgen.identify import fit as fit_module
 
     path = write_columns(tmp_path / "ok.parquet", procedure(n_apps=2))
-    real = fit_module.estimate
+    real = fit_module._checked      # the last stage of every application's fit (estimate's too)
 
-    def failing(app, law, options=None, signals=None):
-        est = real(app, law, options, signals)
+    def failing(*args, **kwargs):
+        est = real(*args, **kwargs)
         est.status_, est.reason_ = "failed", "the fitted law diverges when simulated over the application"
         return est
 
-    with mock.patch.object(fit_module, "estimate", failing):
+    with mock.patch.object(fit_module, "_checked", failing):
         assert main(["fit", "--data", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "hoffmann_ostermeyer: no usable application out of 2 (reasons: the fitted law " \
