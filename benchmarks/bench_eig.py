@@ -168,9 +168,9 @@ def main() -> None:
           f"max_real (C) / scipy loop = {t_loop / t_c:.0f}x")
 
     one = {k: v[:1] for k, v in params.items()}
-    p1 = c._p(one)
+    p1, _ = c._checked(one)      # the (n_params, 1) parameter block the kernel reads
     out1 = np.empty(1)
-    fn = c.library.fn["max_real"]
+    fn = c._fn["max_real"]
     calls = 20000
     t_call, _ = timed(lambda: [fn(p1.ctypes.data, out1.ctypes.data, 1) for _ in range(calls)], 3)
     t_api, _ = timed(lambda: [c.max_real(one) for _ in range(2000)], 3)
