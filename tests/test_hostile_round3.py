@@ -336,11 +336,15 @@ def test_the_sampling_interval_of_few_applications_covers_the_truth(p, n):
 
 
 def _with_holds(stops, tmp_path):
-    """The stop records with the speed 0 in the middle sixth of every application (a hold,
-    the pad loaded): path and the number of held samples per application."""
+    """The stop records of the first two applications with the speed 0 in the middle sixth of
+    each (a hold, the pad loaded): path and the number of held samples per application. (Two
+    prove what four did: each application's fit is on its own; the rate-and-state fits of
+    four took 5-6 s of CPU.)"""
     with open(stops[0], newline="") as fh:
         rows = list(csv.reader(fh))
     vel, app = rows[0].index("velocity"), rows[0].index("application")
+    first_two = sorted({r[app] for r in rows[1:]}, key=int)[:2]
+    rows = rows[:1] + [r for r in rows[1:] if r[app] in first_two]
     ids = [r[app] for r in rows[1:]]
     held = {}
     for i, r in enumerate(rows[1:]):
@@ -367,7 +371,7 @@ def test_a_fit_on_records_where_the_law_is_undefined_leaves_those_samples_out(tm
     main(["fit", "--data", str(path), "--model", "hoffmann_ratestate", "--out", str(tmp_path / "fit")])
     with open(tmp_path / "fit" / "parameters.csv", newline="") as fh:
         fits = list(csv.DictReader(fh))
-    assert len(fits) == 4
+    assert len(fits) == 2 and set(held) == {f["application"] for f in fits}
     for f in fits:
         assert f["status"] != "failed", f
         assert int(f["n_undefined"]) == held[f["application"]], f
@@ -419,7 +423,7 @@ def test_a_fit_whose_law_rate_is_undefined_in_a_hold_fails_naming_the_rate(tmp_p
     main(["fit", "--data", str(path), "--model", str(model), "--out", str(tmp_path / "fit")])
     with open(tmp_path / "fit" / "parameters.csv", newline="") as fh:
         fits = list(csv.DictReader(fh))
-    assert len(fits) == 4
+    assert len(fits) == 2 and set(held) == {f["application"] for f in fits}
     for f in fits:
         assert f["status"] == "failed" and "the law is not defined at" in f["reason"], f
         assert "the rate of theta" in f["reason"] and "v_r = 0" in f["reason"], f
