@@ -14,6 +14,7 @@ import time
 import numpy as np
 import pytest
 
+import kernel_cache
 import tiny_models
 from modelgen import staleness
 
@@ -22,6 +23,7 @@ from modelgen import staleness
 def cache(tmp_path_factory):
     previous = os.environ.get("MODELGEN_CACHE_DIR")
     folder = tmp_path_factory.mktemp("faulty-cache")
+    kernel_cache.seed(folder)        # the eigen kernel's object: what is damaged here is the model's own
     os.environ["MODELGEN_CACHE_DIR"] = str(folder)
     models = tmp_path_factory.mktemp("tiny")
     tiny_models.write(models)

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import kernel_cache
 import modelgen
 from modelgen import paths
 from modelgen.codegen import build, evaluators
@@ -193,18 +194,7 @@ def test_the_eigen_kernel_libraries_link_the_one_compiled_object_of_the_kernel(t
 
     if shutil.which(build.compiler()[0]) is None:
         pytest.skip("no C compiler on this machine")
-    csrc = paths.csrc_dir()
-    objects = []
-    for flags in (build.BASE_FLAGS + build.OPENMP_FLAGS, build.BASE_FLAGS):
-        try:
-            objects.append(build._object(csrc / "mg_eig.c", [csrc], flags))   # the session's (made once)
-            break
-        except BuildError:
-            continue
-    (tmp_path / "cache" / "lib").mkdir(parents=True)
-    for made in objects:
-        for path in (made, made.with_name(made.name + ".sha256")):
-            shutil.copy(path, tmp_path / "cache" / "lib" / path.name)
+    objects = kernel_cache.seed(tmp_path / "cache")      # the session's object (made once)
     monkeypatch.setenv("MODELGEN_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.setattr(reduce, "_KERNEL", [])
     calls = []
