@@ -17,22 +17,30 @@ from modelgen.codegen.evaluators import CEvaluator, CLibrary, NumpyEvaluator
 from modelgen.codegen.ir import build_ir
 
 
-def test_generate_then_check_is_clean(tmp_path, capsys):
-    assert main(["generate", "--out", str(tmp_path)]) == 0
-    files = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*.*") if "__pycache__" not in p.parts)
+@pytest.fixture(scope="module")
+def generated(tmp_path_factory):
+    """``modelgen generate`` of every shipped model into a new folder, once for the module
+    (2-3 s of CPU); a test that edits it works on its own copy."""
+    out = tmp_path_factory.mktemp("generated")
+    assert main(["generate", "--out", str(out)]) == 0
+    return out
+
+
+def test_generate_then_check_is_clean(generated, capsys):
+    files = sorted(p.relative_to(generated).as_posix() for p in generated.rglob("*.*") if "__pycache__" not in p.parts)
     assert "hoffmann_ostermeyer/hoffmann_ostermeyer.c" in files
     assert "hoffmann_coulomb/hoffmann_coulomb_numpy.py" in files
     for name in files:
-        head = (tmp_path / name).read_text()[:400]
+        head = (generated / name).read_text()[:400]
         assert "DO NOT EDIT" in head and "from template" in head and "inputs sha256: " in head
-    assert main(["generate", "--check", "--out", str(tmp_path)]) == 0
+    assert main(["generate", "--check", "--out", str(generated)]) == 0
 
 
-def test_check_fails_after_template_edit(tmp_path, monkeypatch, capsys):
+def test_check_fails_after_template_edit(generated, tmp_path, monkeypatch, capsys):
     from modelgen.codegen import backend
 
     out = tmp_path / "generated"
-    assert main(["generate", "--out", str(out)]) == 0
+    shutil.copytree(generated, out, ignore=shutil.ignore_patterns("__pycache__"))
     backends = tmp_path / "backends"
     shutil.copytree(backend.SHIPPED, backends, ignore=shutil.ignore_patterns("__pycache__"))
     monkeypatch.setattr(backend, "SHIPPED", backends)
