@@ -32,7 +32,8 @@ def procedure(tmp_path_factory):
 @pytest.fixture(scope="module")
 def study(files, procedure, tmp_path_factory):
     """The Coulomb example over a speed range, with the circulatory term scaled so that
-    part of the procedure is unstable; outputs written."""
+    part of the procedure is unstable; outputs written. (A whole FE study with its report:
+    the tests on it, like the command-line studies below, are marked slow.)"""
     from modelgen.report.write import write_outputs
     from modelgen.uq.study import StudyOptions, run_study
 
@@ -45,6 +46,7 @@ def study(files, procedure, tmp_path_factory):
     return result, out
 
 
+@pytest.mark.slow
 def test_every_application_at_its_own_speed_and_the_reduced_error_measured(files, study):
     result, _ = study
     ms = result.models["pad_on_strip_coulomb"]
@@ -72,6 +74,7 @@ def test_every_application_at_its_own_speed_and_the_reduced_error_measured(files
     assert p["nominal"] == np.mean(full < 0) and 0 < p["nominal"] < 1 and p["min"] <= p["nominal"] <= p["max"]
 
 
+@pytest.mark.slow
 def test_unstable_modes_map_and_outputs(study):
     result, out = study
     ms = result.models["pad_on_strip_coulomb"]
@@ -144,6 +147,7 @@ def test_fe_options_need_a_matrix_model(tmp_path, capsys, args):
     assert "matrix (FE) models" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("checks", [0, 2])
 def test_the_console_p_stable_line_says_when_the_reduced_models_error_is_not_measured(procedure, tmp_path, checks,
                                                                                       capsys):

@@ -160,13 +160,15 @@ def test_choices_that_need_a_similarity_are_refused_before_any_work(tmp_path, ca
 @pytest.fixture(scope="module")
 def per_application(tiny):
     """One study of the tiny procedure for the two tests below: each application at its own
-    operating point, the extremes check run, the sweeps with a brake frequency of 2500 Hz."""
+    operating point, the extremes check run, the sweeps with a brake frequency of 2500 Hz.
+    (A whole study, 9 s warm: both tests are marked slow.)"""
     from modelgen.uq.study import StudyOptions, run_study
 
     return run_study(tiny, options=StudyOptions(n_boot=20, operating_point="per-application",
                                                 identification_draws=0, brake_frequency=2500.0))
 
 
+@pytest.mark.slow
 def test_extremes_objective_reproduces_the_grid_refits(per_application):
     """The check's objective (the records' refit data, batched in the driver, each
     application's own scale factor) gives the max Re the workers' grid refits gave."""
@@ -217,6 +219,7 @@ def test_decomposition_in_three_parts_with_intervals_and_smoothed_estimates():
     assert "similarity extrapolation" in words and "block-bootstrap intervals" in words
 
 
+@pytest.mark.slow
 def test_physical_time_scale_is_the_mode_frequency_over_the_brake_frequency(per_application):
     ms = per_application.models["hoffmann_ostermeyer"]
     sweep = ms.summary["time_scale_sweep"]

@@ -170,6 +170,7 @@ print(json.dumps({{"main": "sympy" in sys.modules, "worker": worker_sympy, "work
 '''
 
 
+@pytest.mark.slow
 def test_a_warm_data_and_identification_imports_no_sympy_anywhere(tmp_path):
     """The data and identification stages of a warm study (a small synthetic procedure, the
     default models, their similarity map and fits, in the process and in a spawned worker)
