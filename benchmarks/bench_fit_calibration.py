@@ -209,6 +209,16 @@ def print_within(cells) -> None:
         print(f"| {c.law} | {c.strategy} | {c.generator} | " + " | ".join(cols) + " |", flush=True)
 
 
+def _against_columns(c, **which) -> list[str]:
+    """The table cells "name sd/coverage" of cell ``c`` against the target and the truth as
+    measured (``which``: ``slow=True`` or ``process=True``, the standard errors used)."""
+    cols = []
+    for against in ("target", "measured"):
+        sd, cov = c.sd_z(against, **which), c.coverage(against, **which)
+        cols.append(" ".join(f"{n} {a:.2f}/{100 * v:.0f}" for n, a, v in zip(c.names, sd, cov)))
+    return cols
+
+
 def print_slow(cells, basis: int) -> None:
     """``--slow-basis``: the candidate standard errors with the residual's slow structure."""
     rows = [c for c in cells if c.se_slow is not None]
@@ -219,10 +229,7 @@ def print_slow(cells, basis: int) -> None:
     print("| law | strategy | generator | against the target | against the truth as measured | bars (as measured) |")
     print("|---|---|---|---|---|---|")
     for c in rows:
-        cols = []
-        for against in ("target", "measured"):
-            sd, cov = c.sd_z(against, slow=True), c.coverage(against, slow=True)
-            cols.append(" ".join(f"{n} {a:.2f}/{100 * v:.0f}" for n, a, v in zip(c.names, sd, cov)))
+        cols = _against_columns(c, slow=True)
         sd, cov = c.sd_z("measured", slow=True), c.coverage("measured", slow=True)
         print(f"| {c.law} | {c.strategy} | {c.generator} | {cols[0]} | {cols[1]} | {verdict(sd, cov)} |", flush=True)
 
@@ -240,10 +247,7 @@ def print_process(cells) -> None:
           "bars (as measured) |")
     print("|---|---|---|---|---|---|---|")
     for c in rows:
-        cols = []
-        for against in ("target", "measured"):
-            sd, cov = c.sd_z(against, process=True), c.coverage(against, process=True)
-            cols.append(" ".join(f"{n} {a:.2f}/{100 * v:.0f}" for n, a, v in zip(c.names, sd, cov)))
+        cols = _against_columns(c, process=True)
         ratio = np.nanmedian(c.se_process / c.se, axis=0)
         sd, cov = c.sd_z("measured", process=True), c.coverage("measured", process=True)
         print(f"| {c.law} | {c.strategy} | {c.generator} | {cols[0]} | {cols[1]} | "

@@ -487,13 +487,29 @@ def _eb_by_hand(y, var, obs):
     return unpack(best.x)
 
 
+def _first_without_b_by_hand(y, se):
+    """The population (m, S) by hand of estimates ``y`` (n, 2) of (ln a, ln b) whose first
+    application's b does not enter, each variance with the accuracy floor (delta method to
+    ln); that application's posterior (mean, cov) given its own ln a; returns (m, S, var,
+    mean, cov)."""
+    from modelgen.uq.pooled import ACCURACY_FLOOR
+
+    obs = np.ones(y.shape, dtype=bool)
+    obs[0, 1] = False
+    x = np.exp(y)
+    med = np.array([np.median(x[obs[:, j], j]) for j in range(2)])
+    var = se ** 2 + (ACCURACY_FLOOR * med[None, :]) ** 2 / x ** 2
+    m, S = _eb_by_hand(y, var, obs)
+    V = np.linalg.inv(np.linalg.inv(S) + np.diag([1.0 / var[0, 0], 0.0]))
+    mu = V @ (np.linalg.solve(S, m) + np.array([y[0, 0] / var[0, 0], 0.0]))
+    return m, S, var, mu, V
+
+
 def test_an_inadmissible_application_enters_with_what_it_determines_and_stays_flagged():
     # before: an application whose fit lies outside the law's admissible region (b < 0, its
     # refit inside the bounds leaving b undetermined) never entered the pooling: no
     # posterior, not usable, left out of P(stable) (147 of 160 applications contributing in
     # benchmarks/bench_pooling.py --seeds 0-3 --applications 40)
-    from modelgen.uq.pooled import ACCURACY_FLOOR
-
     records, y, se = _inadmissible_procedure()
     bounds = {"a": (0.0, np.inf), "b": (0.0, np.inf)}
     entry = pool_records(records, ("a", "b"), bounds=bounds)
@@ -504,16 +520,8 @@ def test_an_inadmissible_application_enters_with_what_it_determines_and_stays_fl
     assert rec.reason.startswith("outside the law's admissible region: b = -41 < 0; enters P(stable) at its posterior")
     assert "its own estimates of b not used" in rec.reason
     # independent: the population from the estimates by hand (its a enters, its b does not),
-    # each variance with the accuracy floor (delta method to ln)
-    obs = np.ones(y.shape, dtype=bool)
-    obs[0, 1] = False
-    x = np.exp(y)
-    med = np.array([np.median(x[obs[:, j], j]) for j in range(2)])
-    var = se ** 2 + (ACCURACY_FLOOR * med[None, :]) ** 2 / x ** 2
-    m, S = _eb_by_hand(y, var, obs)
-    # its posterior: the population conditioned on its own estimate of ln a
-    V = np.linalg.inv(np.linalg.inv(S) + np.diag([1.0 / var[0, 0], 0.0]))
-    mu = V @ (np.linalg.solve(S, m) + np.array([y[0, 0] / var[0, 0], 0.0]))
+    # and its posterior: the population conditioned on its own estimate of ln a
+    m, S, var, mu, V = _first_without_b_by_hand(y, se)
     np.testing.assert_allclose(np.log([rec.params["a"], rec.params["b"]]), mu, atol=2e-3)
     np.testing.assert_allclose(rec.posterior["cov"][1, 1] / rec.params["b"] ** 2, V[1, 1], rtol=0.03)
     # b borrowed through the population's correlation, not its median: the a of this
@@ -568,8 +576,6 @@ def test_a_non_identifiable_applications_estimates_outside_the_bounds_do_not_ent
     # those outside the law's admissible bounds too (the non-law rig file's Ostermeyer
     # applications: beta = -1009 ... -276 < 0 with alpha, beta, gamma accepted); here its
     # b = 40 against the bounds (0, 5) pulled the population's mean of ln b
-    from modelgen.uq.pooled import ACCURACY_FLOOR
-
     records, y, se = _inadmissible_procedure()
     x0 = np.exp(y[0])
     records[0] = AppRecord("m", 1, "non-identifiable", "c not determined by the data",
@@ -580,13 +586,6 @@ def test_a_non_identifiable_applications_estimates_outside_the_bounds_do_not_ent
     assert entry["available"] and entry["n_borrowing"] == 1 and rec.borrowed == ("b",)
     assert rec.status == "non-identifiable" and "b from the procedure's population" in rec.reason
     # independent: the population of the others' estimates and this one's a only (by hand)
-    obs = np.ones(y.shape, dtype=bool)
-    obs[0, 1] = False
-    x = np.exp(y)
-    med = np.array([np.median(x[obs[:, j], j]) for j in range(2)])
-    var = se ** 2 + (ACCURACY_FLOOR * med[None, :]) ** 2 / x ** 2
-    m, S = _eb_by_hand(y, var, obs)
-    V = np.linalg.inv(np.linalg.inv(S) + np.diag([1.0 / var[0, 0], 0.0]))
-    mu = V @ (np.linalg.solve(S, m) + np.array([y[0, 0] / var[0, 0], 0.0]))
+    _, _, _, mu, _ = _first_without_b_by_hand(y, se)
     np.testing.assert_allclose(np.log([rec.params["a"], rec.params["b"]]), mu, atol=2e-3)
     assert rec.params["b"] < 5.0
