@@ -7,6 +7,8 @@ a one-line refusal naming the file, line or column (exit status 2).
 import numpy as np
 import pytest
 
+from cli_checks import one_line_refusal
+
 from modelgen.cli import main
 from modelgen.data import open_profiled
 
@@ -42,13 +44,6 @@ def _export(path, n=300, interrupt=None):
     return path, t / 1000.0, mu
 
 
-def _one_line(capsys, argv):
-    status = main([str(a) for a in argv])
-    err = capsys.readouterr().err.strip()
-    assert status == 2 and len(err.splitlines()) == 1 and "Traceback" not in err, (status, err)
-    return err
-
-
 def test_a_profiled_export_is_read_number_for_number(tmp_path):
     (tmp_path / "rig.toml").write_text(PROFILE)
     path, t, mu = _export(tmp_path / "run_001.txt")
@@ -70,7 +65,7 @@ def test_a_line_inside_the_data_of_a_profiled_export_is_refused_not_the_end_of_i
     word that anything was left out."""
     (tmp_path / "rig.toml").write_text(PROFILE)
     path, _, _ = _export(tmp_path / "run_001.txt", interrupt=interrupt)
-    line = _one_line(capsys, ["data", "info", "--profile", tmp_path / "rig.toml", path])
+    line = one_line_refusal(capsys, ["data", "info", "--profile", tmp_path / "rig.toml", path])
     assert "run_001.txt" in line and "line 101" in line and needle in line and "204 data row(s) follow" in line
 
 
@@ -82,7 +77,7 @@ def test_a_line_whose_time_is_not_a_number_names_the_time_column_not_the_first(t
     rows = ["mu,t"] + [f"0.4,{k * 0.01:.2f}" for k in range(300)]
     rows[101] = "0.4,Pause"
     (tmp_path / "e.csv").write_text("\n".join(rows) + "\n")
-    line = _one_line(capsys, ["data", "info", "--profile", tmp_path / "p.toml", tmp_path / "e.csv"])
+    line = one_line_refusal(capsys, ["data", "info", "--profile", tmp_path / "p.toml", tmp_path / "e.csv"])
     assert "e.csv" in line and "line 102 holds '0.4,Pause', not a data row (its time column 't' is not a number)" \
         in line and "199 data row(s) follow" in line
 
@@ -116,7 +111,7 @@ def test_a_plain_csv_row_with_other_fields_names_its_line(tmp_path, capsys, brok
     path = tmp_path / "rig.csv"
     path.write_text("\n".join(rows) + "\n")
     assert (path.stat().st_size > 4 * 2**20) == far
-    line = _one_line(capsys, ["data", "info", path])
+    line = one_line_refusal(capsys, ["data", "info", path])
     assert "rig.csv" in line and f"line {at + 1} has {fields} field(s), the header 6" in line
 
 
@@ -187,7 +182,7 @@ def test_an_excel_unicode_text_export_is_read_with_its_encoding_and_named_withou
     path, t, mu = _export(tmp_path / "run_001.txt")
     path.write_text(path.read_bytes().decode("cp1252"), encoding="utf-16")
     (tmp_path / "rig.toml").write_text(PROFILE)
-    line = _one_line(capsys, ["data", "info", "--profile", tmp_path / "rig.toml", path])
+    line = one_line_refusal(capsys, ["data", "info", "--profile", tmp_path / "rig.toml", path])
     assert "run_001.txt" in line and 'encoded as UTF-16 (byte-order mark), read as cp1252' in line
     assert '[file] encoding = "utf-16"' in line
     (tmp_path / "rig16.toml").write_text(PROFILE.replace('"cp1252"', '"utf-16"'))
@@ -254,14 +249,14 @@ def test_parquet_ids_stored_as_integer_text_are_read_as_in_csv(tmp_path, capsys)
     assert np.array_equal(np.concatenate([a.mu for a in apps]), frame.mu.to_numpy())
     frame.loc[200, "application"] = "A12"
     frame.to_parquet(tmp_path / "text.parquet")
-    line = _one_line(capsys, ["data", "info", tmp_path / "text.parquet"])
+    line = one_line_refusal(capsys, ["data", "info", tmp_path / "text.parquet"])
     assert "text.parquet" in line and "row 201" in line and "'A12'" in line
 
 
 def test_brake_frequency_with_no_sweeps_is_one_line_not_ignored(guarded, capsys, tmp_path):
     """--brake-frequency places the law's physical time scale on the time-scale sweep and is
     used nowhere else: with --no-sweeps it was accepted and ignored without a word."""
-    line = _one_line(capsys, ["run", "--out", tmp_path / "out", "--models", "hoffmann_coulomb", "--no-sweeps",
+    line = one_line_refusal(capsys, ["run", "--out", tmp_path / "out", "--models", "hoffmann_coulomb", "--no-sweeps",
                               "--brake-frequency", "2000"])
     assert line == ("modelgen: --brake-frequency takes effect only with --sweeps, which is not given (--no-sweeps "
                     "leaves out the time-scale sweep the frequency places the law on): add it or leave "
@@ -277,7 +272,7 @@ def test_a_plain_csv_in_another_encoding_names_the_way_to_read_it_as_it_is(tmp_p
     rows = ["time;application;mu;temperature [°C];normal_force;velocity"]
     rows += [f"{k * 0.01:.2f};1;0,4;100;150;2".replace(".", ",") for k in range(150)]
     (tmp_path / "rig.csv").write_text("\r\n".join(rows) + "\r\n", encoding=encoding)
-    line = _one_line(capsys, ["data", "info", tmp_path / "rig.csv"])
+    line = one_line_refusal(capsys, ["data", "info", tmp_path / "rig.csv"])
     assert "rig.csv" in line and "save the CSV as UTF-8" in line
     assert line.endswith("or read it through a reading profile (--profile) with its [file] encoding (docs/data.md)")
 
@@ -292,7 +287,7 @@ def test_a_profiled_column_named_twice_in_the_header_is_refused_not_the_first_ta
     lines[4] += "\t-"
     lines[5:] = [line + "\t0,9" if line else line for line in lines[5:]]
     path.write_bytes("\r\n".join(lines).encode("cp1252"))
-    line = _one_line(capsys, ["data", "info", "--profile", tmp_path / "rig.toml", path])
+    line = one_line_refusal(capsys, ["data", "info", "--profile", tmp_path / "rig.toml", path])
     assert line.endswith("run_001.txt: column 'Reibwert' appears 2 times in the header at line 4 (columns 3, 4); "
                          "rename the duplicates in the export")
 
@@ -302,7 +297,7 @@ def test_a_clock_time_column_says_which_time_formats_are_read(tmp_path, capsys, 
     rows = ["time,application,mu,temperature,normal_force,velocity"]
     rows += [f"{stamp.format(k * 0.01)},1,0.4,100,150,2" for k in range(150)]
     (tmp_path / "rig.csv").write_text("\n".join(rows) + "\n")
-    line = _one_line(capsys, ["data", "info", tmp_path / "rig.csv"])
+    line = one_line_refusal(capsys, ["data", "info", tmp_path / "rig.csv"])
     assert f"column 'time' is not numeric: row 1 holds '{stamp.format(0)}' (a clock time: a time column is read " \
            "as seconds or as ISO 8601 date and time stamps, 2024-05-01 10:00:01.5)" in line
 
@@ -314,7 +309,7 @@ def test_a_cof_column_in_percent_fails_saying_so(tmp_path, capsys):
     rows = ["time,application,mu,temperature,normal_force,velocity"]
     rows += [f"{app * 100 + k * 0.01:.2f},{app},{40 + 0.01 * k:.2f},100,150,2" for app in (1, 2) for k in range(150)]
     (tmp_path / "pct.csv").write_text("\n".join(rows) + "\n")
-    line = _one_line(capsys, ["fit", "--data", tmp_path / "pct.csv", "--model", "hoffmann_coulomb",
+    line = one_line_refusal(capsys, ["fit", "--data", tmp_path / "pct.csv", "--model", "hoffmann_coulomb",
                               "--out", tmp_path / "fit"])
     assert "no usable application out of 2 (reasons: " in line and "the column looks like a COF in percent ×2" in line
     import pandas as pd

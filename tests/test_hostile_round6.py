@@ -8,14 +8,9 @@ import json
 import numpy as np
 import pytest
 
+from cli_checks import one_line_refusal
+
 from modelgen.cli import main
-
-
-def _one_line(capsys, argv) -> str:
-    assert main([str(a) for a in argv]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
-    return err
 
 
 # ----------------------------------------------------------------------------- data synth --out
@@ -33,7 +28,7 @@ def test_data_synth_never_overwrites_a_csv_edited_after_it_wrote_it(capsys, tmp_
     capsys.readouterr()
     edited = out.read_text() + "99,2,0.4,100,100,1\n"
     out.write_text(edited)
-    line = _one_line(capsys, argv + ["--seed", "2"])
+    line = one_line_refusal(capsys, argv + ["--seed", "2"])
     assert "proc.csv" in line and "never overwrites a file of yours" in line
     assert out.read_text() == edited
 
@@ -148,7 +143,7 @@ def test_a_p_stable_from_a_minority_is_printed_nowhere_in_the_report(tmp_path):
 # ----------------------------------------------------------------------------- options
 
 
-def test_cea_workers_beyond_the_usable_cpus_is_one_line(capsys):
+def test_cea_workers_beyond_the_usable_cpus_isone_line_refusal(capsys):
     """`cea --workers` had no upper bound (run's and fit's stop at the usable CPUs): 1000 would
     start up to 1000 solver processes, and its default --batch (the number of workers) placed
     1000 shifts per round, though --batch itself stops at 64."""
@@ -157,7 +152,7 @@ def test_cea_workers_beyond_the_usable_cpus_is_one_line(capsys):
     from modelgen.commands.options import max_workers
 
     model = Path(__file__).parent / "data" / "fe_hoffmann" / "hoffmann_matrix_coulomb.toml"
-    line = _one_line(capsys, ["cea", model, "--workers", max_workers() + 1])
+    line = one_line_refusal(capsys, ["cea", model, "--workers", max_workers() + 1])
     assert f"'--workers': {max_workers() + 1} is not in the range 1<=x<={max_workers()}" in line
 
 
@@ -204,23 +199,23 @@ def test_an_empty_profile_or_column_mapping_is_one_line_not_ignored(guarded, cap
     user meant (with --columns: without the mapping)."""
     data = _rig_csv(tmp_path / "rig.csv", (1,))
     argv = [a.format(tmp=tmp_path, data=data) for a in argv] + [option, value]
-    assert needle in _one_line(capsys, argv)
+    assert needle in one_line_refusal(capsys, argv)
     assert not (tmp_path / "o").exists()
 
 
 @pytest.mark.parametrize("option", ["--set", "--initial-state", "--columns"])
-def test_simulate_options_with_an_empty_value_are_one_line(capsys, tmp_path, option):
+def test_simulate_options_with_an_empty_value_areone_line_refusal(capsys, tmp_path, option):
     """`simulate --set ''` (and --initial-state, --columns) simulated at the defaults as if the
     option were not given, where `run --set ''` and `cea --set ''` refuse."""
     inputs = tmp_path / "in.csv"
     inputs.write_text("time,v_r\n0,1\n1,1.5\n2,2\n")
-    line = _one_line(capsys, ["simulate", "ratestate.toml", "--inputs", inputs, option, ""])
+    line = one_line_refusal(capsys, ["simulate", "ratestate.toml", "--inputs", inputs, option, ""])
     assert line.endswith(f"{option}: expected NAME=VALUE, got ''")
 
 
-def test_fit_set_with_an_empty_value_is_one_line(guarded, capsys, tmp_path):
+def test_fit_set_with_an_empty_value_isone_line_refusal(guarded, capsys, tmp_path):
     data = _rig_csv(tmp_path / "rig.csv", (1,))
-    line = _one_line(capsys, ["fit", "--data", data, "--out", tmp_path / "o", "--set", ""])
+    line = one_line_refusal(capsys, ["fit", "--data", data, "--out", tmp_path / "o", "--set", ""])
     assert line.endswith("--set: expected NAME=VALUE, got ''") and not (tmp_path / "o").exists()
 
 

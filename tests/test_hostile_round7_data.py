@@ -11,6 +11,7 @@ import json
 import numpy as np
 import pytest
 
+from cli_checks import one_line_refusal
 from link_export import LINK, write_link
 
 from modelgen.cli import main
@@ -49,13 +50,6 @@ def _csv(path, rows, header=HEADER, time_factor=1.0, sep=",", units=None):
     return path
 
 
-def _one_line(capsys, argv):
-    status = main([str(a) for a in argv])
-    err = capsys.readouterr().err.strip()
-    assert status == 2 and len(err.splitlines()) == 1 and "Traceback" not in err, (status, err)
-    return err
-
-
 def _info(capsys, path):
     assert main(["data", "info", "--json", str(path)]) == 0
     return json.loads(capsys.readouterr().out)
@@ -65,12 +59,12 @@ def _info(capsys, path):
 
 @pytest.mark.parametrize("value", ["0", "-0.01", "1", "0.2", "nan", "inf", "ten"])
 @pytest.mark.parametrize("command", ["fit", "run"])
-def test_an_average_step_out_of_range_is_one_line(tmp_path, capsys, command, value):
+def test_an_average_step_out_of_range_isone_line_refusal(tmp_path, capsys, command, value):
     """Non-positive, absurd (longer than the fit's own 0.1 s grid) or non-numbers: one line,
     exit status 2, before any work (the output folder is not made)."""
     path = _csv(tmp_path / "p.csv", _procedure(n_app=1)[0])
     out = tmp_path / "out"
-    err = _one_line(capsys, [command, "--data", path, "--out", out, "--average-step", value])
+    err = one_line_refusal(capsys, [command, "--data", path, "--out", out, "--average-step", value])
     assert "--average-step" in err and "No such option" not in err and not out.exists()
 
 
@@ -146,7 +140,7 @@ def test_a_units_row_in_minutes_is_refused_without_advice_that_reads_it_wrong(tm
     reads the minutes as seconds in silence. Now it names the reading profile."""
     rows, _ = _procedure(n_app=1)
     path = _csv(tmp_path / "u.csv", rows, time_factor=1 / 60, sep=";", units="min;-;-;°C;N;m/s")
-    err = _one_line(capsys, ["data", "info", path])
+    err = one_line_refusal(capsys, ["data", "info", path])
     assert "'min' by the units row" in err and "reading profile" in err and "remove the units row" not in err
 
 
@@ -329,7 +323,7 @@ def test_a_file_separated_by_spaces_names_the_separator_not_a_missing_column(tmp
     rows, _ = _procedure(n_app=1)
     lines = ["  ".join(HEADER.split(","))] + ["  ".join(f"{x:.6g}" for x in r) for r in rows]
     (tmp_path / "w.csv").write_text("\n".join(lines) + "\n")
-    err = _one_line(capsys, ["data", "info", tmp_path / "w.csv"])
+    err = one_line_refusal(capsys, ["data", "info", tmp_path / "w.csv"])
     assert "apart by spaces" in err and 'separator = "whitespace"' in err
 
 
@@ -341,7 +335,7 @@ def test_a_float32_time_column_too_coarse_for_its_clock_is_named(tmp_path, capsy
 
     rows, means = _procedure()
     unix = pa.array((rows[:, 0] + 1.7e9).astype(np.float32))
-    err = _one_line(capsys, ["data", "info", _parquet(tmp_path / "u.parquet", rows, time=unix)])
+    err = one_line_refusal(capsys, ["data", "info", _parquet(tmp_path / "u.parquet", rows, time=unix)])
     assert "column 'time' is float" in err and "resolves only 128 s" in err
     clock = pa.array((rows[:, 0] + 4.0e4).astype(np.float32))
     info = _info(capsys, _parquet(tmp_path / "c.parquet", rows, time=clock))
@@ -377,7 +371,8 @@ def test_header_names_in_another_unicode_form_are_found_or_named(tmp_path, capsy
     assert main(["data", "info", "--json", str(path), "--columns", "temperature=Temperatür"]) == 0
     info = json.loads(capsys.readouterr().out)
     assert [a["status"] for a in info["applications"]] == ["ok"] * 3
-    err = _one_line(capsys, ["data", "info", _csv(tmp_path / "m.csv", rows, header=HEADER.replace(",mu,", ",\u00b5,"))])
+    err = one_line_refusal(capsys, ["data", "info",
+                                    _csv(tmp_path / "m.csv", rows, header=HEADER.replace(",mu,", ",\u00b5,"))])
     assert "--columns mu=\u00b5" in err
 
 
@@ -405,7 +400,7 @@ def test_an_empty_data_path_is_one_line_not_the_built_in_procedure(tmp_path, cap
     folder; `--plot ''` was ignored. Each is now one line naming the option."""
     path = _csv(tmp_path / "p.csv", _procedure(n_app=1)[0])
     argv = [str(path) if a == "P" else str(tmp_path / "out") if a == "OUT" else a for a in argv]
-    err = _one_line(capsys, argv)
+    err = one_line_refusal(capsys, argv)
     assert "empty file name" in err and not (tmp_path / "out").exists()
 
 
@@ -431,7 +426,7 @@ def test_iso_stamps_with_a_decimal_comma_are_read_as_their_seconds(tmp_path, cap
     assert [a.rate_hz for a in apps] == pytest.approx([100.0] * 3)
     lines[500] = "x" + lines[500]
     path.write_text("\n".join(lines) + "\n")
-    err = _one_line(capsys, ["data", "info", path])
+    err = one_line_refusal(capsys, ["data", "info", path])
     assert "ISO 8601 time stamps with a decimal comma" in err and "'x2024" in err
 
 
@@ -457,7 +452,7 @@ def test_parquet_text_columns_are_read_as_a_csv_would_be(tmp_path, capsys):
     assert [float(np.mean(a.mu)) for a in apps] == pytest.approx(means, abs=1e-8)
     assert [a.rate_hz for a in apps] == pytest.approx([100.0] * 3)
     mu[700] = "0.4o"
-    err = _one_line(capsys, ["data", "info", _parquet(tmp_path / "b.parquet", rows, mu=pa.array(mu))])
+    err = one_line_refusal(capsys, ["data", "info", _parquet(tmp_path / "b.parquet", rows, mu=pa.array(mu))])
     assert "column 'mu' is not numeric: row 701 holds '0.4o'" in err
 
 

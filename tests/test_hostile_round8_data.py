@@ -10,6 +10,7 @@ import json
 import numpy as np
 import pytest
 
+from cli_checks import one_line_refusal
 from link_export import LINK, write_link
 
 from modelgen.cli import main
@@ -49,13 +50,6 @@ def _lines(rows, time_factor=1.0, sep=","):
 def _csv(path, rows, header=HEADER, time_factor=1.0, sep=","):
     path.write_text("\n".join([header.replace(",", sep)] + _lines(rows, time_factor, sep)) + "\n", encoding="utf-8")
     return path
-
-
-def _one_line(capsys, argv):
-    status = main([str(a) for a in argv])
-    err = capsys.readouterr().err.strip()
-    assert status == 2 and len(err.splitlines()) == 1 and "Traceback" not in err, (status, err)
-    return err
 
 
 def _info(capsys, path, *extra):
@@ -200,7 +194,7 @@ def test_a_parquet_channel_of_the_null_type_is_missing_as_an_empty_csv_column(tm
     frame["mu"] = None                                   # the id and time columns stay required numbers
     frame["application"] = None
     frame.to_parquet(tmp_path / "i.parquet")
-    err = _one_line(capsys, ["data", "info", tmp_path / "i.parquet"])
+    err = one_line_refusal(capsys, ["data", "info", tmp_path / "i.parquet"])
     assert "column 'application' is not numeric (type null)" in err
 
 
@@ -275,11 +269,11 @@ def test_a_header_in_other_units_is_not_advised_a_mapping_that_is_refused(tmp_pa
     rows, _ = _procedure(n_app=1)
     name = column.split()[0]
     path = _csv(tmp_path / "u.csv", rows, header=HEADER.replace(name, column, 1))
-    err = _one_line(capsys, ["data", "info", path])
+    err = one_line_refusal(capsys, ["data", "info", path])
     assert f"'{column}' is that column in '{unit}', the reader expects {expects}" in err, err
     assert "reading profile" in err and "--columns" not in err
     seconds = _csv(tmp_path / "s.csv", rows, header=HEADER.replace("time", "time [s]", 1))
-    err = _one_line(capsys, ["data", "info", seconds])
+    err = one_line_refusal(capsys, ["data", "info", seconds])
     assert "--columns time=time [s]" in err
     assert main(["data", "info", "--columns", "time=time [s]", str(tmp_path / "s.csv")]) == 0
 
@@ -297,7 +291,7 @@ def test_a_header_repeated_inside_a_plain_file_is_named_as_such(tmp_path, capsys
     header = HEADER.replace(",", sep)
     path = tmp_path / "cat.csv"
     path.write_text("\n".join([header] + body[:690] + [header] + body[690:]) + "\n")
-    err = _one_line(capsys, ["data", "info", path])
+    err = one_line_refusal(capsys, ["data", "info", path])
     assert "column 'time' is not numeric: row 691 holds 'time' (the header line again" in err, err
     assert "reading profile" in err
     assert path.read_text().splitlines()[691] == header
@@ -321,7 +315,7 @@ def test_an_empty_id_cell_of_a_profiled_export_is_refused_not_a_new_application(
         lines[i] = ";".join(fields)
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     (tmp_path / "link.toml").write_text(LINK)
-    err = _one_line(capsys, ["data", "info", "--profile", tmp_path / "link.toml", path])
+    err = one_line_refusal(capsys, ["data", "info", "--profile", tmp_path / "link.toml", path])
     assert f"e.csv: column 'Nr' holds no application id at line {k + 1} (1 row(s) without one)" in err, err
     assert lines[k].split(";")[1] == ""
 
@@ -359,7 +353,7 @@ def test_a_second_header_of_other_columns_is_refused_not_its_rows_dropped(tmp_pa
     path = tmp_path / "b.csv"
     path.write_text("\n".join(lines) + "\n")
     (tmp_path / "b.toml").write_text(BLOCKS)
-    err = _one_line(capsys, ["data", "info", "--profile", tmp_path / "b.toml", path])
+    err = one_line_refusal(capsys, ["data", "info", "--profile", tmp_path / "b.toml", path])
     assert f"b.csv: line {half + 3} is another header with the profile's columns (4 fields; the header at line 1 " \
            "has 5)" in err, err
 
@@ -374,7 +368,7 @@ def test_rows_cut_short_after_the_data_of_a_profiled_export_are_refused(tmp_path
     path = tmp_path / "c.csv"
     path.write_text("\n".join(lines) + "\n")
     (tmp_path / "b.toml").write_text(BLOCKS)
-    err = _one_line(capsys, ["data", "info", "--profile", tmp_path / "b.toml", path])
+    err = one_line_refusal(capsys, ["data", "info", "--profile", tmp_path / "b.toml", path])
     assert f"c.csv: line {len(rows) - 1} holds 3 numbers but is no data row of the header at line 1 (5 fields; " \
            "3 such line(s) from there)" in err, err
     path.write_text("\n".join(lines[:-3] + ["Mittelwert;0.41;80"]) + "\n")
@@ -391,7 +385,7 @@ def test_a_dos_end_of_file_mark_is_named_as_such(tmp_path, capsys):
     rows, _ = _procedure()
     path = tmp_path / "z.csv"
     path.write_bytes(("\r\n".join([HEADER] + _lines(rows)) + "\r\n").encode() + b"\x1a")
-    err = _one_line(capsys, ["data", "info", path])
+    err = one_line_refusal(capsys, ["data", "info", path])
     assert f"line {len(rows) + 2} is a DOS end-of-file mark (Ctrl-Z, byte 0x1a)" in err, err
 
 
@@ -403,9 +397,9 @@ def test_ids_out_of_test_order_are_not_advised_a_sort_that_reorders_the_procedur
     rows, _ = _procedure()
     ids = rows[:, 1].copy()
     rows[ids == 2, 1], rows[ids == 3, 1] = 3, 2
-    err = _one_line(capsys, ["data", "info", _csv(tmp_path / "o.csv", rows)])
+    err = one_line_refusal(capsys, ["data", "info", _csv(tmp_path / "o.csv", rows)])
     assert "applications out of order: 2 at row 921 after application 3" in err, err
     assert "renumber them in that order" in err
     rows[:, 1] = np.where(ids == 3, 1, ids)
-    err = _one_line(capsys, ["data", "info", _csv(tmp_path / "s.csv", rows)])
+    err = one_line_refusal(capsys, ["data", "info", _csv(tmp_path / "s.csv", rows)])
     assert "rows of application 1 are not contiguous" in err and "(sort the file by application, then time)" in err
