@@ -63,8 +63,8 @@ def run_addons(studies: dict, sims: dict, options, stages: Stages) -> dict:
             for name in symbolic:
                 _sweeps(symbolic, name, sims.get(name), frozen.get(name, Frozen()),
                         _brake_frequency(symbolic[name], options))
-    return {"decomposition": _decomposition(symbolic, frozen, sims, options), "frozen": frozen,
-            "pair": plain_and_rich(symbolic)}
+    pair = plain_and_rich(symbolic)
+    return {"decomposition": _decomposition(symbolic, pair, frozen, sims, options), "frozen": frozen, "pair": pair}
 
 
 #: why the add-ons that re-evaluate the generated evaluator are not run for a matrix model
@@ -200,8 +200,9 @@ def _frozen_source(studies: dict, name: str, f: Frozen) -> str:
             f"coefficient mu_0 of each application: the limit of slow friction dynamics")
 
 
-def _decomposition(studies: dict, frozen: dict, sims: dict, options) -> dict | None:
-    plain, rich = plain_and_rich(studies)
+def _decomposition(studies: dict, pair: tuple, frozen: dict, sims: dict, options) -> dict | None:
+    """The Coulomb -> dynamic-law decomposition of the comparison ``pair`` (plain, rich), or None."""
+    plain, rich = pair
     if plain is None or rich is None:
         return None
     f = frozen.get(rich, Frozen())
