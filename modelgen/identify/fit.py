@@ -481,7 +481,7 @@ def _fit_each(apps, laws: dict, opts: FitOptions, finish) -> list[dict]:
             for name, law in laws.items():
                 stage = row_fits[name]
                 if not isinstance(stage, Estimator):     # the record of a fit that could not start or raised
-                    row[name] = finish(name, _FailedEstimator(law, opts, stage)) if finish is not _result else stage
+                    row[name] = _finished_failure(finish, name, law, opts, stage)
                     continue
                 try:
                     row[name] = finish(name, _checked(stage, app, prepared[name], opts, signals,
@@ -490,9 +490,14 @@ def _fit_each(apps, laws: dict, opts: FitOptions, finish) -> list[dict]:
                     raise
                 except Exception as exc:  # one bad application must not stop the procedure
                     record = _exception_record(law, int(app.id), exc)
-                    row[name] = finish(name, _FailedEstimator(law, opts, record)) if finish is not _result else record
+                    row[name] = _finished_failure(finish, name, law, opts, record)
             out.append(row)
     return out
+
+
+def _finished_failure(finish, name: str, law, opts: FitOptions, record):
+    """A failed application's row entry: its ``record``, or ``finish`` run on it as on any fit."""
+    return finish(name, _FailedEstimator(law, opts, record)) if finish is not _result else record
 
 
 def _first_stage(app, name: str, law, prepared: dict, opts: FitOptions, signals: Signals):
@@ -585,11 +590,8 @@ def _joint(task: tuple) -> list[ApplicationFit]:
                 est.diagnostics_.pop("at_bound", None)
                 _require_finite(est)
                 flag_bounds(est)
-                if est.status_ == "ok":     # the joint values are judged like any fit's
-                    ests[i] = est = _require_admissible(est, app, law, options, est.signals_,
-                                                         _check_of(law, est.signals_))
-                _note_outside(est, law)
-                _adequacy(est, law, est.signals_)
+                # the joint values are judged like any fit's
+                ests[i] = est = _checked(est, app, law, options, est.signals_, _check_of(law, est.signals_))
         return [est.result() for est in ests]
 
 
