@@ -88,12 +88,8 @@ def _outside_bounds(rec, names: tuple, bounds: dict | None) -> tuple:
     (lo, hi), the law's ``[admissible]`` bounds); every parameter when none is (the fit
     breaks a condition of the whole law, such as its steady coefficient's range, which no one
     parameter carries) or the law declares no bounds."""
-    out = []
-    for k in names:
-        v = float(rec.params.get(k, np.nan))
-        lo, hi = (bounds or {}).get(k, (-np.inf, np.inf))
-        if not (np.isfinite(v) and lo <= v <= hi):
-            out.append(k)
+    beyond = _beyond(rec, names, bounds)
+    out = [k for k in names if k in beyond or not np.isfinite(float(rec.params.get(k, np.nan)))]
     return tuple(out) if out and bounds else tuple(names)
 
 
