@@ -436,24 +436,38 @@ class _TermChecks:
         index, inverse, weights = self.mass_pairs
         if not index[0].size:
             return
-        for u in range(unique.shape[0]):
-            with np.errstate(all="ignore"):
-                values = np.bincount(inverse, weights=np.concatenate([c * w for c, w in zip(unique[u], weights)]),
-                                     minlength=index[0].size)
-                d = diagonals[u]
-                excess = values ** 2 - d[index[0]] * d[index[1]] * (1.0 + 1e-9)
-            bad = np.flatnonzero(excess > 1e-300)
-            if not bad.size:
+        cache = self.__dict__.setdefault("_minors", {})  # per row of M's coefficients (the check is a pass
+        for u in range(unique.shape[0]):                 # over every entry of M: ~1 ms on M0 per call)
+            key = unique[u].tobytes()
+            if key not in cache:
+                if len(cache) > 4096:
+                    cache.clear()
+                cache[key] = self._worst_minor(unique[u], diagonals[u])
+            if cache[key] is None:
                 continue
-            k = int(bad[np.argmax(excess[bad])])
-            i, jj = int(index[0][k]), int(index[1][k])
+            value, i, jj, di, dj = cache[key]
             for j in sets[which == u]:
                 if not out[j]:
                     out[j] = (f"assembly.M: the mass matrix is not positive semi-definite: its entry "
-                              f"{values[k]:.6g} at DOFs ({i + 1}, {jj + 1}) (1-based) exceeds the root of the "
-                              f"diagonal product {d[i]:.6g} x {d[jj]:.6g} at {self.at(pm, mu, j)}; a term is "
+                              f"{value:.6g} at DOFs ({i + 1}, {jj + 1}) (1-based) exceeds the root of the "
+                              f"diagonal product {di:.6g} x {dj:.6g} at {self.at(pm, mu, j)}; a term is "
                               "permuted, mis-scaled or of the wrong sign (its eigenvalues would read as a divergence, "
                               "not as squeal)")
+
+    def _worst_minor(self, coefficients: np.ndarray, d: np.ndarray):
+        """``(m_ij, i, j, m_ii, m_jj)`` of the 2 x 2 principal minor of M (the mass terms'
+        ``coefficients``, its diagonal ``d``) furthest below zero, or None when none is."""
+        index, inverse, weights = self.mass_pairs
+        with np.errstate(all="ignore"):
+            values = np.bincount(inverse, weights=np.concatenate([c * w for c, w in zip(coefficients, weights)]),
+                                 minlength=index[0].size)
+            excess = values ** 2 - d[index[0]] * d[index[1]] * (1.0 + 1e-9)
+        bad = np.flatnonzero(excess > 1e-300)
+        if not bad.size:
+            return None
+        k = int(bad[np.argmax(excess[bad])])
+        i, jj = int(index[0][k]), int(index[1][k])
+        return values[k], i, jj, d[i], d[jj]
 
     def _overflow(self, out: list[str], pm: np.ndarray, mu: np.ndarray, coefficients: np.ndarray,
                   finite: np.ndarray, reach: np.ndarray, key: str) -> None:
