@@ -103,24 +103,37 @@ def full_solve(model, repeat: int) -> dict:
 
 
 def per_point_times(reduced, repeat: int, batch: int = 40) -> dict:
-    """Median seconds of one set per call and per set of a batch, for the evaluator as it is
-    and for its previous assembly (``fast = False``, the reference), in the same run."""
+    """Median seconds of one set per call and per set of a batch, for the evaluator as it is,
+    for the previous implementation (``once = False``: the operating point and coefficients
+    computed again for the extrapolation check, the order and every block) and for the
+    assembly before it (``fast = False``), interleaved in the same run; the largest max-Re
+    difference of the band's eigenvalues between them."""
     one = {"Omega": 4 * PI}
     points = {"Omega": np.linspace(2 * PI, 8 * PI, batch)}
-    runs = {name: {"one": [], "batched": []} for name in ("now", "reference")}
+    variants = {"now": {}, "reference": {"once": False}, "assembly": {"once": False, "fast": False}}
+    runs = {name: {"one": [], "batched": []} for name in variants}
+    results = {}
+
+    def use(settings):
+        reduced.once = settings.get("once", True)
+        reduced.fast = settings.get("fast", True)
+
     reduced.eigenvalues(one, REGION)  # warm
-    for _ in range(max(repeat, 5)):  # interleaved: both see the same load
-        for name, fast in (("now", True), ("reference", False)):
-            reduced.fast = fast
+    for _ in range(max(repeat, 5)):  # interleaved: all see the same load
+        for name, settings in variants.items():
+            use(settings)
             runs[name]["one"].append(timed(lambda: reduced.eigenvalues(one, REGION))[0])
-            runs[name]["batched"].append(timed(lambda: reduced.eigenvalues(points, REGION))[0] / batch)
+            t, results[name] = timed(lambda: reduced.eigenvalues(points, REGION))
+            runs[name]["batched"].append(t / batch)
+    use({})
     out = {name: {key: statistics.median(values) for key, values in r.items()} for name, r in runs.items()}
-    reduced.fast = True
-    a = reduced.all_eigenvalues(points)
-    reduced.fast = False
-    b = reduced.all_eigenvalues(points)
-    reduced.fast = True
-    out["agree"] = max(float(np.abs(x - y).max() / np.abs(y).max()) for x, y in zip(a, b))
+    out["runs"] = runs
+    out["max_re"] = {name: max(abs(float(a.real.max()) - float(b.real.max()))
+                               for a, b in zip(results["now"], results[name]) if a.size and b.size)
+                     for name in ("reference", "assembly")}
+    out["same"] = all(np.array_equal(a, b) for a, b in zip(results["now"], results["reference"]))
+    out["agree"] = max(float(np.abs(x - y).max() / np.abs(y).max())
+                       for x, y in zip(results["now"], results["assembly"]) if y.size)
     return out
 
 
@@ -151,11 +164,16 @@ def speed_reduction(model, full, repeat: int, compress_tol: float = 1e-5) -> dic
     print(f"  reduced time per point {1e3 * per_point:.1f} ms (d = {reduced.d}; {1e3 * plain_point:.1f} ms at "
           f"d = {first.d}; batch of 40, {reduced.threads} threads)")
     times = per_point_times(reduced, repeat)
-    now, ref = times["now"], times["reference"]
+    now, ref, old = times["now"], times["reference"], times["assembly"]
+    runs = {name: ", ".join(f"{1e3 * x:.1f}" for x in times["runs"][name]["one"]) for name in ("now", "reference")}
     print(f"  one point per call (d = {reduced.d}, second level tol {compress_tol:g}): {1e3 * now['one']:.2f} ms "
-          f"(previous assembly {1e3 * ref['one']:.2f} ms, ratio {ref['one'] / now['one']:.2f}); batched "
-          f"{1e3 * now['batched']:.2f} ms per point (previous {1e3 * ref['batched']:.2f} ms); eigenvalues of the two "
-          f"agree to {times['agree']:.1e} relative")
+          f"(runs {runs['now']}; previous implementation {1e3 * ref['one']:.2f} ms, runs {runs['reference']}, ratio "
+          f"{ref['one'] / now['one']:.2f}; the assembly before it {1e3 * old['one']:.2f} ms, ratio "
+          f"{old['one'] / now['one']:.2f}); batched {1e3 * now['batched']:.2f} ms per point (previous "
+          f"{1e3 * ref['batched']:.2f} ms, ratio {ref['batched'] / now['batched']:.2f}; the assembly before it "
+          f"{1e3 * old['batched']:.2f} ms); eigenvalues {'bitwise equal to' if times['same'] else 'DIFFERENT from'} "
+          f"the previous implementation's (max Re to {times['max_re']['reference']:.1e} 1/s), to the earlier "
+          f"assembly's {times['agree']:.1e} relative (max Re to {times['max_re']['assembly']:.1e} 1/s)")
     return {"time": t_reduce, "reduced": reduced, "first": first, "error": max(c["error"] for c in checks),
             "same": all(c["stable_full"] == c["stable_reduced"] and not c["missing"] for c in checks),
             "per_point": per_point, "times": times}
@@ -164,7 +182,9 @@ def speed_reduction(model, full, repeat: int, compress_tol: float = 1e-5) -> dic
 def dynamic_law_sets(repeat: int, n_sets: int = 2000) -> dict:
     """Per-set cost of the reduced model of the shipped example with Ostermeyer's dynamic law
     (pad on a strip, 220 DOF, law states bordered): ``n_sets`` sets over Omega and the law's
-    beta, now and with the previous assembly (``fast = False``), in the same run."""
+    beta, now, with the previous implementation (``low_rank = False``, ``once = False``: the
+    continuation's ``B`` from the rows themselves) and with LAPACK for every set
+    (``continuation = False``), interleaved in the same run."""
     import modelgen
     from modelgen.fe.example import write_example
 
@@ -181,26 +201,33 @@ def dynamic_law_sets(repeat: int, n_sets: int = 2000) -> dict:
           f"{'agree' if all(c['stable_full'] == c['stable_reduced'] for c in checks) else 'DIFFER'}")
     rng = np.random.default_rng(0)
     sets = {"Omega": rng.uniform(40.0, 80.0, n_sets), "beta": rng.uniform(1500.0, 2500.0, n_sets)}
-    runs = {"now": [], "reference": []}
+    variants = {"now": {}, "previous": {"low_rank": False, "once": False}, "reference": {"continuation": False}}
+    runs = {name: [] for name in variants}
     results, accepted = {}, 0
-    for _ in range(repeat):  # interleaved: both see the same load
-        for name, tracked in (("now", True), ("reference", False)):  # reference: LAPACK for every set
-            reduced.continuation = tracked
+    for _ in range(repeat):  # interleaved: all see the same load
+        for name, settings in variants.items():  # previous: main before the low-rank rows; reference: LAPACK
+            reduced.continuation = settings.get("continuation", True)
+            reduced.low_rank = settings.get("low_rank", True)
+            reduced.once = settings.get("once", True)
             t, results[name] = timed(lambda: reduced.eigenvalues(sets))
             runs[name].append(t / n_sets)
-            if tracked:
+            if name == "now":
                 accepted = reduced.tracked["accepted"]
-    reduced.continuation = True
+    reduced.continuation, reduced.low_rank, reduced.once = True, True, True
     out = {name: statistics.median(values) for name, values in runs.items()}
     same = all(x.size == y.size for x, y in zip(results["now"], results["reference"]))
     agree = max(float(np.abs(x - y).max() / np.abs(y).max()) for x, y in zip(results["now"], results["reference"])
                 if y.size)
+    max_re = {name: max(abs(float(x.real.max()) - float(y.real.max())) for x, y in
+                        zip(results["now"], results[name]) if y.size) for name in ("previous", "reference")}
+    listed = {name: ", ".join(f"{1e3 * x:.2f}" for x in runs[name]) for name in variants}
     print(f"dynamic law (Ostermeyer, example pad on strip, n = {model.system.n}, reduced d = {reduced.d}, "
           f"{reduced.size} first-order states): {1e3 * out['now']:.3f} ms per set over {n_sets} sets ({accepted} by "
-          f"the continuation; LAPACK for every set {1e3 * out['reference']:.3f} ms, ratio "
-          f"{out['reference'] / out['now']:.2f}; runs {', '.join(f'{1e3 * x:.2f}' for x in runs['now'])} / "
-          f"{', '.join(f'{1e3 * x:.2f}' for x in runs['reference'])} ms); "
-          f"{'same counts, ' if same else 'COUNTS DIFFER, '}eigenvalues agree to {agree:.1e} relative")
+          f"the continuation; runs {listed['now']}); previous implementation {1e3 * out['previous']:.3f} ms (runs "
+          f"{listed['previous']}), ratio {out['previous'] / out['now']:.2f}; LAPACK for every set "
+          f"{1e3 * out['reference']:.3f} ms (runs {listed['reference']}), ratio {out['reference'] / out['now']:.2f}; "
+          f"{'same counts, ' if same else 'COUNTS DIFFER, '}eigenvalues agree with LAPACK's to {agree:.1e} relative; "
+          f"max Re to {max_re['reference']:.1e} 1/s of LAPACK's, {max_re['previous']:.1e} of the previous")
     return {**out, "agree": agree, "d": reduced.d}
 
 
@@ -490,14 +517,15 @@ def main():
     rows += [
         (now["one"] <= 0.015 and a["time"] / now["one"] >= 200,
          f"one reduced point per call: {1e3 * now['one']:.2f} ms, {a['time'] / now['one']:.0f}x the full solve "
-         f"(<= 15 ms, >= 200x; previous assembly {1e3 * ref['one']:.2f} ms in this run)"),
+         f"(<= 15 ms, >= 200x; previous implementation {1e3 * ref['one']:.2f} ms in this run, "
+         f"{a['time'] / ref['one']:.0f}x)"),
         (now["batched"] <= 0.005,
          f"batched reduced points: {1e3 * now['batched']:.2f} ms each (<= 5 ms; previous "
          f"{1e3 * ref['batched']:.2f} ms)"),
     ]
     if f is not None:
         rows.append((f["now"] <= 0.002, f"dynamic-law reduced set: {1e3 * f['now']:.3f} ms (<= 2 ms; previous "
-                                        f"{1e3 * f['reference']:.3f} ms)"))
+                                        f"{1e3 * f['previous']:.3f} ms, LAPACK {1e3 * f['reference']:.3f} ms)"))
     if g is not None:
         rows.append((g["complete"], f"40 400-DOF strip: {g['counts'][800]} eigenvalues below 800 Hz (not 287); "
                                     f"sub-band with {g['n']}: {'complete' if g['complete'] else 'INCOMPLETE'} in "

@@ -78,26 +78,32 @@ def order(coef: np.ndarray) -> np.ndarray:
 
 
 def region_eigenvalues(A: np.ndarray, terms: np.ndarray, coef: np.ndarray, rows: slice, region,
-                       group: int = GROUP) -> tuple[list, dict]:
+                       group: int = GROUP, factors=None) -> tuple[list, dict]:
     """Per set ``s`` (first axis of ``A`` (N, m, m), real): the eigenvalues of ``A[s]`` in
     and near ``open_right(region)`` (module doc), or None where the set is left to LAPACK.
 
     ``terms`` (n_terms, len(rows), m): the affine terms of the rows ``rows`` of ``A``, with
     ``A[s][rows] = A[r][rows] + sum_k (coef[k, s] - coef[k, r]) terms[k]`` for any two sets
     (the other rows do not depend on the set); ``coef`` (n_terms, N). Returns the list and
-    counts ``{"groups", "accepted", "iterations"}``."""
+    counts ``{"groups", "accepted", "iterations"}``.
+
+    ``factors`` ``(U (N, k, p), V (N, p, m), which)`` for rows that are affine plus a change of
+    low rank (a law's coupling and states): ``A[s][rows] = sum_j coef[which[j], s] terms[j] +
+    U[s] V[s]`` (``terms`` (len(which), k, m)); a group's ``B`` then costs a few m x m sums per
+    set (:func:`_low_rank`) instead of two products of the rows' size. The groups are those of
+    the generic path (``terms`` None: the rows taken from ``A`` itself)."""
     N = A.shape[0]
     out: list = [None] * N
     stats = {"groups": 0, "accepted": 0, "iterations": 0}
     rest = order(coef)
     while rest.size >= MIN_GROUP:
         done = _group(A, int(rest[min(group // 2, rest.size - 1)]), rest, terms, coef, rows, region, out, stats,
-                      group)
+                      group, factors)
         rest = rest[~np.isin(rest, done)]
     return out, stats
 
 
-def _group(A, r, candidates, terms, coef, rows, region, out, stats, group) -> np.ndarray:
+def _group(A, r, candidates, terms, coef, rows, region, out, stats, group, factors=None) -> np.ndarray:
     """The group of reference ``r`` among the ``candidates`` (module doc): accepted sets'
     eigenvalues into ``out``. Returns the sets it took (the others are for later groups);
     the reference's neighbours alone when it does not serve (they are left to LAPACK)."""
@@ -109,7 +115,9 @@ def _group(A, r, candidates, terms, coef, rows, region, out, stats, group) -> np
         stats["groups"] += 1
         scale, Ab, lam, X, Xi, nt = reference
         C = Xi @ Ab @ X
-        if terms is None:
+        if factors is not None:
+            idx, B = _low_rank(r, candidates, terms, coef, factors, rows, scale, X, Xi, C, group)
+        elif terms is None:
             idx, B = _generic(A, r, candidates, rows, scale, X, Xi, C, group)
         else:
             idx, B = _affine(r, candidates, terms, coef, rows, region, scale, lam[nt:], X, Xi, C, nt, group)
@@ -185,6 +193,30 @@ def _generic(A, r, candidates, rows, scale, X, Xi, C, group):
     right = (change.reshape(k * n, m) @ np.ascontiguousarray(X).view(np.float64)).view(complex)
     left = np.ascontiguousarray(Xi[:, rows]) @ right.reshape(k, n * m)
     return idx, np.add(left.reshape(m, n, m).transpose(1, 0, 2), C, out=np.empty((n, m, m), dtype=complex))
+
+
+def _low_rank(r, candidates, terms, coef, factors, rows, scale, X, Xi, C, group):
+    """As :func:`_generic` (the same group) for rows that are affine plus ``U V``
+    (:func:`region_eigenvalues`): ``B = C + sum_j Δc_j E_j + L_s R_s - L_r R_r`` with
+    ``E_j = X^{-1}[:, rows] (D^{-1} terms_j D) X`` once per group and the change's factors
+    ``L = X^{-1}[:, rows] D^{-1} U``, ``R = V D X`` of size m x p per set."""
+    U, V, which = factors
+    idx = candidates[:group]
+    sel = np.append(idx, r)
+    left = np.ascontiguousarray(Xi[:, rows])
+    row_scale = scale[rows]
+    B = np.repeat(C[None], idx.size, axis=0)
+    var = np.flatnonzero(np.ptp(coef[which][:, sel], axis=1) > 0)
+    if var.size:
+        E = np.array([left @ ((terms[j] / row_scale[:, None] * scale[None, :]) @ X) for j in var])
+        dc = (coef[which[var]][:, idx] - coef[which[var]][:, [r]]).T  # (n, n_var)
+        B += (dc @ E.reshape(var.size, -1)).reshape(B.shape)
+    L = left @ (U[sel] / row_scale[None, :, None])  # (n + 1, m, p)
+    R = (V[sel] * scale[None, None, :]) @ X  # (n + 1, p, m)
+    low = L @ R
+    B += low[:-1]
+    B -= low[-1]
+    return idx, B
 
 
 def _reference(Ar: np.ndarray, region):

@@ -265,6 +265,15 @@ class ReducedEvaluator(MatrixEvaluator):
         #: False: the previous assembly (a batched solve with the projected mass per set, its
         #: singularity by an SVD per set), kept as the reference of :meth:`_first_order`
         self.fast = True
+        #: True: :meth:`all_eigenvalues` computes the sets' operating point and coefficients once
+        #: per call (for the extrapolation check, the order and every block); False: each of
+        #: them again (the previous implementation, kept as the reference; the same numbers)
+        self.once = True
+        #: True: a coupled law's band eigenvalues by :mod:`modelgen.fe.continuation` from the
+        #: first-order rows as affine terms plus a change of low rank (a few m x m sums per
+        #: set); False: from the rows themselves (two products per set; the previous
+        #: implementation, kept as the reference)
+        self.low_rank = True
         #: per call of :meth:`eigenvalues`: sets, and those the continuation accepted
         self.tracked = {"sets": 0, "accepted": 0}
         self._counts: list = []
@@ -282,11 +291,11 @@ class ReducedEvaluator(MatrixEvaluator):
     def __repr__(self):
         return f"<modelgen evaluator {self.model.name!r} backend='reduced' d={self.d}>"
 
-    def _trained_values(self, P: np.ndarray) -> tuple[np.ndarray, list[str]]:
+    def _trained_values(self, P: np.ndarray, at=None) -> tuple[np.ndarray, list[str]]:
         """``(values (k, N), labels)``: what a set's reduced eigenvalues depend on -- the assembly
-        terms' coefficients and, for a coupled law, its parameters and the operating coefficient."""
-        op = self.system.operating_point(P)
-        c = self.system.coefficients(P, op)
+        terms' coefficients and, for a coupled law, its parameters and the operating coefficient;
+        ``at``: ``(operating point, coefficients)`` of ``P`` when already computed."""
+        op, c = at if at is not None else self._assembled(P)
         labels = [f"the coefficient of {matrix!r} in {where}" for where, matrix in self.system.term_names]
         rows = [c]
         if self.system.coupled:
@@ -314,8 +323,8 @@ class ReducedEvaluator(MatrixEvaluator):
         how much: there the reduced eigenvalues are extrapolated, not checked by a full solve."""
         return self._outside(self.parameter_array(params))
 
-    def _outside(self, P: np.ndarray) -> list[str]:
-        values, labels = self._trained_values(P)
+    def _outside(self, P: np.ndarray, at=None) -> list[str]:
+        values, labels = self._trained_values(P, at)
         lo, hi = self.trained[:, 0:1], self.trained[:, 1:2]
         slack = TRAINED_SLACK * np.maximum(np.maximum(np.abs(lo), np.abs(hi)), hi - lo)
         with np.errstate(invalid="ignore"):
@@ -331,8 +340,8 @@ class ReducedEvaluator(MatrixEvaluator):
                        "snapshots")
         return out
 
-    def _warn_outside(self, P: np.ndarray) -> None:
-        self.extrapolated = self._outside(P)
+    def _warn_outside(self, P: np.ndarray, at=None) -> None:
+        self.extrapolated = self._outside(P, at)
         beyond = [why for why in self.extrapolated if why]
         if beyond and self.warn:
             warnings.warn(f"modelgen: reduced model of {self.model.name!r}: {len(beyond)} of {P.shape[1]} parameter "
@@ -503,11 +512,13 @@ class ReducedEvaluator(MatrixEvaluator):
             self._mass[token] = value
         return self._mass[token]
 
-    def _first_order(self, op, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _first_order(self, op, c: np.ndarray, factors: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
         """As :meth:`_state_matrices` for the valid sets, without a solve per set: the
         first-order matrix ``A`` from the terms premultiplied by ``M_r^{-1}`` once per
         distinct mass (one matrix product over the sets of each); invalid sets give zeros.
-        Falls back to :meth:`_state_matrices` when the mass differs from set to set."""
+        Falls back to :meth:`_state_matrices` when the mass differs from set to set.
+        ``factors``: for a coupled law and one mass, filled with the rows below the first d as
+        affine terms plus a change of low rank (:meth:`_law_factors`)."""
         N, d, ns = c.shape[1], self.d, self.n_states
         valid = np.flatnonzero(op.valid)
         cM = c[self.slices["M"]][:, valid]
@@ -551,7 +562,33 @@ class ReducedEvaluator(MatrixEvaluator):
                     A[rows, 2 * d:, :d] = B @ Nr
                     A[rows, 2 * d:, d:2 * d] = B @ Sr
                     A[rows, 2 * d:, 2 * d:] = law.A[rows]
+                if factors is not None and keys.shape[0] == 1:
+                    self._law_factors(factors, N, rows, pre, h, c_u @ Nr, c_u @ Sr, law.c_s[rows],
+                                      A[rows, 2 * d:] if ns else None)
         return A, singular
+
+    def _law_factors(self, factors: dict, N: int, rows, pre, h, cN, cS, c_s, law_rows) -> None:
+        """``factors``: the rows ``d:`` of the first-order matrices of a coupled law as
+        ``terms`` (the premultiplied K and D terms, whose coefficients are the rows ``which`` of
+        the term coefficients) plus ``U V`` (N, d + ns, 1 + ns) x (N, 1 + ns, m): ``U``'s first
+        column ``[M_r^{-1} g; 0]`` times ``V``'s first row ``[c_u N_r, c_u S_r, c_s]`` (the
+        coupling in the structure's rows), the identity on the law's rows times the law's rows."""
+        d, ns, m = self.d, self.n_states, self.size
+        nK, nD = pre[0].shape[0], pre[1].shape[0]
+        terms = np.zeros((nK + nD, d + ns, m))
+        terms[:nK, :d, :d] = pre[0].reshape(nK, d, d)
+        terms[nK:, :d, d:2 * d] = pre[1].reshape(nD, d, d)
+        U, V = np.zeros((N, d + ns, 1 + ns)), np.zeros((N, 1 + ns, m))
+        U[rows, :d, 0] = h
+        U[:, d:, 1:] = np.eye(ns)
+        V[rows, 0, :d] = cN[:, 0]
+        V[rows, 0, d:2 * d] = cS[:, 0]
+        V[rows, 0, 2 * d:] = c_s
+        if ns:
+            V[rows, 1:] = law_rows
+        n_terms = len(self.system.term_names)
+        which = np.concatenate([np.arange(n_terms)[self.slices[k]] for k in ("K", "D")])
+        factors.update(terms=terms, U=U, V=V, which=which)
 
     @staticmethod
     def _singular_mass(M: np.ndarray) -> np.ndarray:
@@ -566,20 +603,24 @@ class ReducedEvaluator(MatrixEvaluator):
         returned; others may be left out): :attr:`continuation` applies."""
         P = self.parameter_array(params)
         n = P.shape[1]
-        self._warn_outside(P)
+        at = self._assembled(P) if self.once else None
+        self._warn_outside(P, at)
         size = min(CHUNK, max(1, -(-n // max(self.threads, 1))))
-        sequence = self._neighbours(P) if region is not None and self.tracks() else np.arange(n)
-        blocks = [P[:, sequence[start:start + size]] for start in range(0, n, size)]
+        sequence = self._neighbours(P, at) if region is not None and self.tracks() and n > 1 else np.arange(n)
+        blocks = [sequence[start:start + size] for start in range(0, n, size)]
+
+        def chunk(rows):
+            return self._chunk(P[:, rows], region, None if at is None else (_taken(at[0], rows), at[1][:, rows]))
+
         self._counts = []
         with blas_threads(self.blas_threads):
             if self.threads > 1 and len(blocks) > 1:
                 from concurrent.futures import ThreadPoolExecutor
 
                 with ThreadPoolExecutor(self.threads) as pool:  # LAPACK releases the GIL
-                    parts = [_advanced(part, progress)
-                             for part in pool.map(lambda block: self._chunk(block, region), blocks)]
+                    parts = [_advanced(part, progress) for part in pool.map(chunk, blocks)]
             else:
-                parts = [_advanced(self._chunk(block, region), progress) for block in blocks]
+                parts = [_advanced(chunk(rows), progress) for rows in blocks]
         self.tracked = {"sets": sum(k for k, _ in self._counts), "accepted": sum(a for _, a in self._counts)}
         out: list = [None] * n
         for i, lam in zip(sequence, (lam for part in parts for lam in part)):
@@ -590,26 +631,33 @@ class ReducedEvaluator(MatrixEvaluator):
         """Whether :meth:`eigenvalues` uses :mod:`modelgen.fe.continuation` (see :attr:`continuation`)."""
         return self.continuation and self.fast
 
-    def _neighbours(self, P: np.ndarray) -> np.ndarray:
+    def _assembled(self, P: np.ndarray) -> tuple:
+        """``(operating point, term coefficients (n_terms, N))`` of the sets ``P``."""
+        op = self.system.operating_point(P)
+        return op, self.system.coefficients(P, op)
+
+    def _neighbours(self, P: np.ndarray, at=None) -> np.ndarray:
         """An order of the sets ``P`` that keeps neighbours (in the coefficients of K and D)
-        together, so that the blocks of :meth:`all_eigenvalues` hold neighbours."""
+        together, so that the blocks of :meth:`all_eigenvalues` hold neighbours; ``at`` as for
+        :meth:`_trained_values`."""
         from .continuation import order
 
-        op = self.system.operating_point(P)
-        c = self.system.coefficients(P, op)
+        _, c = at if at is not None else self._assembled(P)
         key = np.nan_to_num(np.concatenate([c[self.slices[k]] for k in ("M", "K", "D")] + [P]))
         return order(key)
 
-    def _chunk(self, P, region=None) -> list[np.ndarray]:
-        op = self.system.operating_point(P)
-        c = self.system.coefficients(P, op)
-        A, singular = self._first_order(op, c) if self.fast else self._state_matrices(op, c)
+    def _chunk(self, P, region=None, at=None) -> list[np.ndarray]:
+        op, c = at if at is not None else self._assembled(P)
+        factors: dict = {} if self.low_rank else None
+        A, singular = self._first_order(op, c, factors) if self.fast else self._state_matrices(op, c)
         singular = singular & op.valid
         ok = op.valid & ~singular
         out: list = [None] * P.shape[1]
         if ok.any() and region is not None and self.tracks():
             tracked = self._tracked(A[ok], c[:, ok], region) if not self.system.coupled else \
-                self._tracked_rows(A[ok], np.concatenate([c[:, ok], P[:, ok]]), region)
+                self._tracked_rows(A[ok], np.concatenate([c[:, ok], P[:, ok]]), region,
+                                   (factors["terms"], factors["U"][ok], factors["V"][ok], factors["which"])
+                                   if factors else None)
             for i, values in zip(np.flatnonzero(ok), tracked):
                 out[i] = values
         rest = np.flatnonzero(ok & np.array([v is None for v in out]))
@@ -652,14 +700,21 @@ class ReducedEvaluator(MatrixEvaluator):
         self._counts.append((A.shape[0], 0))
         return out
 
-    def _tracked_rows(self, A: np.ndarray, key: np.ndarray, region) -> list:
+    def _tracked_rows(self, A: np.ndarray, key: np.ndarray, region, factors=None) -> list:
         """As :meth:`_tracked` for a model with law states or inputs, whose first-order
-        matrices are not affine in the coefficients: every row below the first d (the
-        structure's and the law's) is taken from the matrices themselves; ``key`` (k, N):
-        the coefficients and parameters that order the sets."""
+        matrices are not affine in the coefficients: the rows below the first d (the
+        structure's and the law's) are affine terms plus a change of low rank (``factors``
+        ``(terms, U, V, which)`` of :meth:`_law_factors`), or, without factors, taken from
+        the matrices themselves; ``key`` (k, N): the coefficients and parameters that order
+        the sets."""
         from .continuation import region_eigenvalues
 
-        values, stats = region_eigenvalues(A, None, np.nan_to_num(key), slice(self.d, A.shape[1]), region)
+        terms = None
+        if factors is not None:
+            terms, U, V, which = factors
+            factors = (U, V, which)
+        values, stats = region_eigenvalues(A, terms, np.nan_to_num(key), slice(self.d, A.shape[1]), region,
+                                           factors=factors)
         self._counts.append((A.shape[0], stats["accepted"]))
         return values
 
@@ -704,6 +759,15 @@ class ReducedEvaluator(MatrixEvaluator):
         region = resolve_region(region, self.region)
         return [lam if np.isnan(lam.real).any() else lam[in_region(lam, open_right(region))]
                 for lam in self.all_eigenvalues(params, progress, region=region)]
+
+
+def _taken(op, rows: np.ndarray):
+    """The operating point ``op`` of the sets ``rows`` (indices into its N sets)."""
+    law = op.law
+    if law is not None:
+        law = type(law)(law.states[:, rows], law.coefficient[rows], law.A[rows], law.B[rows], law.c_s[rows],
+                        law.c_u[rows], law.ok[rows])
+    return type(op)(op.mu[rows], op.contact[:, rows], law, op.valid[rows], op.reason[rows])
 
 
 def _advanced(part: list, progress) -> list:
