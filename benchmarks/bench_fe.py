@@ -44,6 +44,7 @@ import argparse
 import os
 import statistics
 import tempfile
+import time
 
 import numpy as np
 from timing import load_average, timed
@@ -111,20 +112,28 @@ def per_point_times(reduced, repeat: int, batch: int = 40) -> dict:
     one = {"Omega": 4 * PI}
     points = {"Omega": np.linspace(2 * PI, 8 * PI, batch)}
     variants = {"now": {}, "reference": {"once": False}, "assembly": {"once": False, "fast": False}}
-    runs = {name: {"one": [], "batched": []} for name in variants}
+    runs = {name: {"one": [], "batched": [], "one_cpu": [], "batched_cpu": []} for name in variants}
     results = {}
+
+    def clocked(fn):  # wall and process CPU seconds (the CPU time is what a loaded machine leaves alone)
+        wall, cpu = time.perf_counter(), time.process_time()
+        out = fn()
+        return time.perf_counter() - wall, time.process_time() - cpu, out
 
     def use(settings):
         reduced.once = settings.get("once", True)
         reduced.fast = settings.get("fast", True)
 
     reduced.eigenvalues(one, REGION)  # warm
-    for _ in range(max(repeat, 5)):  # interleaved: all see the same load
+    for _ in range(max(3 * repeat, 9)):  # interleaved: all see the same load
         for name, settings in variants.items():
             use(settings)
-            runs[name]["one"].append(timed(lambda: reduced.eigenvalues(one, REGION))[0])
-            t, results[name] = timed(lambda: reduced.eigenvalues(points, REGION))
-            runs[name]["batched"].append(t / batch)
+            wall, cpu, _ = clocked(lambda: reduced.eigenvalues(one, REGION))
+            runs[name]["one"].append(wall)
+            runs[name]["one_cpu"].append(cpu)
+            wall, cpu, results[name] = clocked(lambda: reduced.eigenvalues(points, REGION))
+            runs[name]["batched"].append(wall / batch)
+            runs[name]["batched_cpu"].append(cpu / batch)
     use({})
     out = {name: {key: statistics.median(values) for key, values in r.items()} for name, r in runs.items()}
     out["runs"] = runs
@@ -171,7 +180,11 @@ def speed_reduction(model, full, repeat: int, compress_tol: float = 1e-5) -> dic
           f"{ref['one'] / now['one']:.2f}; the assembly before it {1e3 * old['one']:.2f} ms, ratio "
           f"{old['one'] / now['one']:.2f}); batched {1e3 * now['batched']:.2f} ms per point (previous "
           f"{1e3 * ref['batched']:.2f} ms, ratio {ref['batched'] / now['batched']:.2f}; the assembly before it "
-          f"{1e3 * old['batched']:.2f} ms); eigenvalues {'bitwise equal to' if times['same'] else 'DIFFERENT from'} "
+          f"{1e3 * old['batched']:.2f} ms); CPU time one point {1e3 * now['one_cpu']:.2f} ms (previous "
+          f"{1e3 * ref['one_cpu']:.2f} ms, ratio {ref['one_cpu'] / now['one_cpu']:.2f}), batched "
+          f"{1e3 * now['batched_cpu']:.2f} ms per point (previous {1e3 * ref['batched_cpu']:.2f} ms, ratio "
+          f"{ref['batched_cpu'] / now['batched_cpu']:.2f}); eigenvalues "
+          f"{'bitwise equal to' if times['same'] else 'DIFFERENT from'} "
           f"the previous implementation's (max Re to {times['max_re']['reference']:.1e} 1/s), to the earlier "
           f"assembly's {times['agree']:.1e} relative (max Re to {times['max_re']['assembly']:.1e} 1/s)")
     return {"time": t_reduce, "reduced": reduced, "first": first, "error": max(c["error"] for c in checks),
@@ -437,6 +450,45 @@ def study_against_reference(path, repeat: int) -> dict:
     return {"time": med["now"], "reference": med["reference"], "same": same, "worst": worst, "tolerance": tol}
 
 
+def core_rows(args, a, b, c, base) -> list:
+    """The acceptance rows of items 1-3 and the reduced points: (passed, text)."""
+    speedup = a["time"] / b["per_point"]
+    scratch = b["time"] + c["build"] + c["map"] if c is not None else None
+    rows = [
+        (a["time"] <= TARGETS["full"] and a["complete"],
+         f"full solve at Omega = 4 pi in -50 < Re < 1000, 0 < Im < 40000: {a['time']:.2f} s (<= 7 s; published "
+         f"{PUBLISHED['full']} s)"),
+        (a["worst"] <= TARGETS["change"] and a["unstable"].size > 0,
+         f"{a['unstable'].size} eigenvalues with Re > 0 (listed above), stable to {a['worst']:.1e} relative under a "
+         f"change of shifts (<= 1e-8)"),
+        (b["time"] <= TARGETS["reduce"],
+         f"reduction from 3 speed snapshots: {b['time']:.2f} s (<= 20 s; published 17.3 s with 5 snapshots)"),
+        (b["error"] <= TARGETS["error"],
+         f"relative eigenvalue error at 3 held-back speeds: {b['error']:.1e} (<= 1e-6)"),
+        (b["same"], "same stability verdict (and no eigenvalue missing) at the held-back speeds"),
+        (speedup >= TARGETS["speedup"],
+         f"speed-up per point: {speedup:.0f}x ({1e3 * b['per_point']:.1f} ms vs {a['time']:.2f} s; >= 50x)"),
+    ]
+    if c is not None:
+        rows.append((scratch <= TARGETS["map"],
+                     f"{args.map} x {args.map} (Omega, mu) map from scratch: {scratch:.1f} s (3-speed reduction "
+                     f"{b['time']:.1f} s + map model {c['build']:.1f} s + map {c['map']:.1f} s; <= 120 s); map model "
+                     f"error off the grid {c['error']:.1e}"
+                     + (f"; previous pipeline {base['total']:.1f} s (ratio {scratch / base['total']:.2f}), "
+                        f"error {base['error']:.1e}" if base else "")))
+    now, ref = b["times"]["now"], b["times"]["reference"]
+    rows += [
+        (now["one"] <= 0.015 and a["time"] / now["one"] >= 200,
+         f"one reduced point per call: {1e3 * now['one']:.2f} ms, {a['time'] / now['one']:.0f}x the full solve "
+         f"(<= 15 ms, >= 200x; previous implementation {1e3 * ref['one']:.2f} ms in this run, "
+         f"{a['time'] / ref['one']:.0f}x)"),
+        (now["batched"] <= 0.005,
+         f"batched reduced points: {1e3 * now['batched']:.2f} ms each (<= 5 ms; previous "
+         f"{1e3 * ref['batched']:.2f} ms)"),
+    ]
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
@@ -445,6 +497,7 @@ def main():
     ap.add_argument("--out", default=None, help="folder for the map figure (PNG)")
     ap.add_argument("--skip-study", action="store_true", help="leave out item 4 (the study, a few minutes)")
     ap.add_argument("--no-baseline", action="store_true", help="do not time the previous map pipeline")
+    ap.add_argument("--skip-map", action="store_true", help="leave out item 3 (the map and its baseline)")
     ap.add_argument("--study-range", action="store_true",
                     help="also run the study with Omega as an aleatory range [2 pi, 8 pi] (several minutes more)")
     ap.add_argument("--compress-tol", type=float, default=1e-5,
@@ -481,9 +534,10 @@ def main():
 
     a = full_solve(model, args.repeat)
     b = speed_reduction(model, a["evaluator"], args.repeat, args.compress_tol)
-    c = stability_map_of(model, a["evaluator"], b["first"], args.map, args.map_dimension, args.out)
-    base = None if args.no_baseline else baseline_map(model, a["evaluator"], args.map, args.map_dimension,
-                                                      c["check"])
+    c = None if args.skip_map else stability_map_of(model, a["evaluator"], b["first"], args.map,
+                                                    args.map_dimension, args.out)
+    base = None if args.no_baseline or c is None else baseline_map(model, a["evaluator"], args.map,
+                                                                   args.map_dimension, c["check"])
     d = None if args.skip_study else default_study(path)
     e = default_study(path, {"Omega": (2 * PI, 8 * PI)}) if args.study_range else None
     f = dynamic_law_sets(args.repeat) if args.dynamic_law else None
@@ -491,38 +545,7 @@ def main():
     h = dask_shifts() if args.dask else None
     end_load = load_average()
 
-    speedup = a["time"] / b["per_point"]
-    scratch = b["time"] + c["build"] + c["map"]
-    rows = [
-        (a["time"] <= TARGETS["full"] and a["complete"],
-         f"full solve at Omega = 4 pi in -50 < Re < 1000, 0 < Im < 40000: {a['time']:.2f} s (<= 7 s; published "
-         f"{PUBLISHED['full']} s)"),
-        (a["worst"] <= TARGETS["change"] and a["unstable"].size > 0,
-         f"{a['unstable'].size} eigenvalues with Re > 0 (listed above), stable to {a['worst']:.1e} relative under a "
-         f"change of shifts (<= 1e-8)"),
-        (b["time"] <= TARGETS["reduce"],
-         f"reduction from 3 speed snapshots: {b['time']:.2f} s (<= 20 s; published 17.3 s with 5 snapshots)"),
-        (b["error"] <= TARGETS["error"],
-         f"relative eigenvalue error at 3 held-back speeds: {b['error']:.1e} (<= 1e-6)"),
-        (b["same"], "same stability verdict (and no eigenvalue missing) at the held-back speeds"),
-        (speedup >= TARGETS["speedup"],
-         f"speed-up per point: {speedup:.0f}x ({1e3 * b['per_point']:.1f} ms vs {a['time']:.2f} s; >= 50x)"),
-        (scratch <= TARGETS["map"],
-         f"{args.map} x {args.map} (Omega, mu) map from scratch: {scratch:.1f} s (3-speed reduction {b['time']:.1f} s "
-         f"+ map model {c['build']:.1f} s + map {c['map']:.1f} s; <= 120 s); map model error off the grid "
-         f"{c['error']:.1e}" + (f"; previous pipeline {base['total']:.1f} s (ratio {scratch / base['total']:.2f}), "
-                                f"error {base['error']:.1e}" if base else "")),
-    ]
-    now, ref = b["times"]["now"], b["times"]["reference"]
-    rows += [
-        (now["one"] <= 0.015 and a["time"] / now["one"] >= 200,
-         f"one reduced point per call: {1e3 * now['one']:.2f} ms, {a['time'] / now['one']:.0f}x the full solve "
-         f"(<= 15 ms, >= 200x; previous implementation {1e3 * ref['one']:.2f} ms in this run, "
-         f"{a['time'] / ref['one']:.0f}x)"),
-        (now["batched"] <= 0.005,
-         f"batched reduced points: {1e3 * now['batched']:.2f} ms each (<= 5 ms; previous "
-         f"{1e3 * ref['batched']:.2f} ms)"),
-    ]
+    rows = core_rows(args, a, b, c, base)
     if f is not None:
         rows.append((f["now"] <= 0.002, f"dynamic-law reduced set: {1e3 * f['now']:.3f} ms (<= 2 ms; previous "
                                         f"{1e3 * f['previous']:.3f} ms, LAPACK {1e3 * f['reference']:.3f} ms)"))
