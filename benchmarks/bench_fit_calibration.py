@@ -254,6 +254,36 @@ def print_process(cells) -> None:
               + " ".join(f"{n} {r:.2f}" for n, r in zip(c.names, ratio)) + f" | {verdict(sd, cov)} |", flush=True)
 
 
+def _sd_cov(c, against: str, **which) -> str:
+    sd, cov = c.sd_z(against, **which), c.coverage(against, symmetric=True, **which)
+    return " ".join(f"{n} {a:.2f}/{100 * v:.0f}" for n, a, v in zip(c.names, sd, cov))
+
+
+def print_estimated(cells) -> None:
+    """The product's standard errors (the fit driver's: each fit's covariance with its
+    procedure's slow misfit estimated from the procedure's own fits, `slow_misfit`) beside
+    the noise-only ones and, with ``--process``, the generator's known process; against the
+    truth as measured where the generator has model error or drift, else the truth;
+    estimate ± 1.96 se."""
+    rows = [c for c in cells if c.se_estimated is not None]
+    if not rows:
+        return
+    print("\nThe product's standard errors (slow misfit estimated per procedure, `slow_misfit`) beside the "
+          "noise-only ones and the known process's, robust SD(z) / coverage % (estimate ± 1.96 se), against the "
+          "truth as measured (`drift`, `default`) or the truth:\n")
+    print("| law | strategy | generator | against | noise only (before) | product (estimated) | known process | "
+          "median se ratio (product / before) | bars (product) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for c in rows:
+        against = "measured" if c.generator in AS_MEASURED else "truth"
+        known = _sd_cov(c, against, process=True) if c.se_process is not None else "-"
+        ratio = np.nanmedian(c.se_estimated / c.se, axis=0)
+        sd, cov = c.sd_z(against, estimated=True), c.coverage(against, estimated=True)
+        print(f"| {c.law} | {c.strategy} | {c.generator} | {against} | {_sd_cov(c, against)} | "
+              f"{_sd_cov(c, against, estimated=True)} | {known} | "
+              + " ".join(f"{n} {r:.2f}" for n, r in zip(c.names, ratio)) + f" | {verdict(sd, cov)} |", flush=True)
+
+
 def print_symmetric(cells) -> None:
     """The coverage of the reported intervals beside that of ``estimate ± 1.96 se``."""
     print("\nCoverage % of the reported 95 % intervals (`lo_<p>`, `hi_<p>`) against that of estimate ± 1.96 se, "
@@ -337,6 +367,7 @@ def main():
     print_within(cells)
     print_slow(cells, args.slow_basis)
     print_process(cells)
+    print_estimated(cells)
     print_flagged(cells)
     print_symmetric(cells + shared)
 

@@ -55,11 +55,14 @@ TVR_WEIGHT = opt.TVR_WEIGHT
                    "fitted one (D_c=1e-5).")
 @click.option("--average-step", "average_step", type=opt.AVERAGE_STEP, default=None, metavar="SECONDS",
               help=opt.AVERAGE_STEP_HELP)
+@click.option("--slow-misfit/--no-slow-misfit", "slow_misfit", default=True, show_default=True,
+              help=opt.SLOW_MISFIT_HELP)
 @reader_options
 @opt.quiet_option
 @opt.verbose_option
 def command(data, profile, model, out, columns, jobs, refine, strategy, discover, discover_degree, discover_pool,
-            discover_consistency, alpha_mu, alpha_T, set_values, average_step, contact, max_gap, force_offset, quiet):
+            discover_consistency, alpha_mu, alpha_T, set_values, average_step, slow_misfit, contact, max_gap,
+            force_offset, quiet):
     """Fit the friction law of MODEL to each application; write OUT/parameters.csv.
 
     One row per application: the strategy, the law parameters (tribometer units), their
@@ -84,7 +87,7 @@ def command(data, profile, model, out, columns, jobs, refine, strategy, discover
 
     values = _numbers(_pairs(set_values, "--set"), "--set")
 
-    options = {"refine": refine, "strategy": strategy}
+    options = {"refine": refine, "strategy": strategy, "slow_misfit": slow_misfit}
     for name, value in (("alpha_mu", alpha_mu), ("alpha_T", alpha_T), ("average_step", average_step)):
         if value is not None:   # finite: the option's type refuses nan and inf
             options[name] = value

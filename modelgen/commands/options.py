@@ -58,6 +58,10 @@ CEA_MAX_BATCH = 64
 SCHEDULER_TIMEOUT = FiniteFloat(0.1, 600.0)
 #: fit: TVR weights, s^2 (default 0.003; see modelgen.identify.tvr)
 TVR_WEIGHT = FiniteFloat(1e-12, 1e6)
+#: fit/run --slow-misfit / --no-slow-misfit (modelgen.identify.slow_misfit)
+SLOW_MISFIT_HELP = ("Standard errors of the least-squares fits (output error, algebraic least squares) count the "
+                    "procedure's slow misfit, estimated from its own fits (docs/identification.md, Standard "
+                    "errors); --no-slow-misfit: the sensor noise's alone.")
 #: fit/run --average-step: block the data are averaged over, s (modelgen.identify.base.MAX_AVERAGE_STEP)
 AVERAGE_STEP = FiniteFloat(0.0, 0.1, min_open=True)
 AVERAGE_STEP_HELP = ("Data sampled faster are fitted on block means of this many seconds (default 0.01; a step at "

@@ -69,6 +69,8 @@ from ..runtime.wording import count
               help="Identification strategy for every law (auto: from each law and the data).")
 @click.option("--average-step", "average_step", type=opt.AVERAGE_STEP, default=None, metavar="SECONDS",
               help=opt.AVERAGE_STEP_HELP)
+@click.option("--slow-misfit/--no-slow-misfit", "slow_misfit", default=True, show_default=True,
+              help=opt.SLOW_MISFIT_HELP)
 @reader_options
 @click.option("--set", "assignments", multiple=True, metavar="NAME=VALUE",
               help="Matrix (FE) models: hold a mechanics parameter at VALUE (repeatable), e.g. Omega=12.57.")
@@ -86,8 +88,8 @@ from ..runtime.wording import count
 @opt.verbose_option
 def command(data, profile, columns, models, out_dir, seed, workers, scheduler, scheduler_timeout, mc, alphas, n_boot,
             bootstrap_method, block_length, operating_point, extremes_check, identification_draws, sweeps,
-            brake_frequency, backend, refine, fit_strategy, average_step, contact, max_gap, force_offset, assignments,
-            ranges, fe_solver, fe_checks, fe_map, quiet):
+            brake_frequency, backend, refine, fit_strategy, average_step, slow_misfit, contact, max_gap, force_offset,
+            assignments, ranges, fe_solver, fe_checks, fe_map, quiet):
     """Probability of stability of the brake model per friction model, as a fuzzy number.
 
     Identifies each friction law per application, propagates the aleatory spread (empirical
@@ -128,6 +130,8 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
         fit_options["strategy"] = fit_strategy
     if average_step is not None:
         fit_options["average_step"] = average_step
+    if not slow_misfit:
+        fit_options["slow_misfit"] = False
     options = StudyOptions(models=names, alphas=alpha_levels, seed=seed, n_boot=n_boot,
                            bootstrap_method=bootstrap_method, mc=mc, backend=backend,
                            fit_options=fit_options or None, read_options=reading,

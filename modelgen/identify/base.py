@@ -51,6 +51,9 @@ class FitOptions:
         strategy sees them (``--average-step``; None: :data:`AVERAGE_STEP`, 0.01 s); a step
         at or below the sampling step analyses every sample. Positive and at most
         :data:`MAX_AVERAGE_STEP`, else a one-line error.
+    slow_misfit: the least-squares fits' covariances count the procedure's slow misfit,
+        estimated from its own fits (:mod:`.slow_misfit`; ``--no-slow-misfit``: the noise's
+        alone).
     """
 
     alpha_mu: float = 0.003
@@ -68,6 +71,7 @@ class FitOptions:
     trace_points: int = 500
     tvr_tol: float = 1e-3
     average_step: float | None = None
+    slow_misfit: bool = True
 
     def __post_init__(self):
         if self.average_step is not None:

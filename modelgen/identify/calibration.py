@@ -57,6 +57,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import slow_misfit
 from .base import Signals, prepare
 from .equation_error import EquationError
 from .fit import output_error_start
@@ -199,15 +200,19 @@ class Cell:
     #: ``process``: the standard errors with the generator's within-application error
     #: (:func:`model_error_covariance`), (n, k)
     se_process: np.ndarray | None = None
+    #: the standard errors the fit driver reports: each fit's covariance with its procedure's
+    #: slow misfit, estimated from the procedure's own fits (:mod:`.slow_misfit`), (n, k)
+    se_estimated: np.ndarray | None = None
 
     def reference(self, against: str = "target") -> np.ndarray:
         if against == "measured":
             return self.measured if self.measured is not None else np.full_like(self.truth, np.nan)
         return self.target if against == "target" else self.truth
 
-    def z(self, against: str = "target", slow: bool = False, process: bool = False) -> np.ndarray:
+    def z(self, against: str = "target", slow: bool = False, process: bool = False,
+          estimated: bool = False) -> np.ndarray:
         ref = self.reference(against)
-        se = self.se_slow if slow else (self.se_process if process else self.se)
+        se = self.se_slow if slow else (self.se_process if process else (self.se_estimated if estimated else self.se))
         with np.errstate(divide="ignore", invalid="ignore"):
             return (self.estimate - ref) / se
 
@@ -225,19 +230,20 @@ class Cell:
             g = np.abs(self.reference(a) - self.reference(b)) / self.se
         return np.array([np.nanmedian(col) if np.any(np.isfinite(col)) else np.nan for col in g.T])
 
-    def sd_z(self, against: str = "target", slow: bool = False, process: bool = False) -> np.ndarray:
-        return np.array([robust_sd(col) for col in self.z(against, slow, process).T])
+    def sd_z(self, against: str = "target", slow: bool = False, process: bool = False,
+             estimated: bool = False) -> np.ndarray:
+        return np.array([robust_sd(col) for col in self.z(against, slow, process, estimated).T])
 
     def coverage(self, against: str = "target", slow: bool = False, symmetric: bool = False,
-                 process: bool = False) -> np.ndarray:
+                 process: bool = False, estimated: bool = False) -> np.ndarray:
         """Share of 95 % intervals covering, over the applications whose z is finite (a
         missing target is no miss: :meth:`n_finite` says how many there are): the fits'
         reported intervals (:attr:`lo`, :attr:`hi`; a NaN interval is a miss), or
         ``estimate ± 1.96 se`` (``symmetric``, ``slow``, ``process``, or a cell without intervals)."""
-        z = self.z(against, slow, process)
+        z = self.z(against, slow, process, estimated)
         finite = np.isfinite(z)
         with np.errstate(invalid="ignore"):
-            if symmetric or slow or process or self.lo is None:
+            if symmetric or slow or process or estimated or self.lo is None:
                 inside = np.abs(z) <= 1.959964
             else:
                 ref = self.reference(against)
@@ -359,21 +365,40 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
         twin_proc = generator.generate(seed, TWIN_NOISE) if twin else None
         quiet = applications(twin_proc) if twin else [None] * noisy.n_applications
         context = (noisy, twin_proc, application_levels(noisy, twin_proc) if twin else None)
+        mine = []
         for i, (app, still) in enumerate(zip(applications(noisy), quiet)):
             n_fits += 1
             est = _fit(app, law, strategy)
             if est.status_ != "ok":
                 flagged.extend(_reported_z(est, names, [float(np.asarray(noisy.params[n])[i]) for n in names]))
                 continue
+            mine.append((est.covariance_, slow_misfit.statistics(est)))
             _append(rows, gaps, *_application_row(est, law, strategy, names, context, i, still, slow_basis,
                                                   list(gaps), effective, measured_fit, process))
+        rows["se_estimated"].extend(_estimated_se(mine, law, names))
         if progress:
             progress(seed)
     arrays = _arrays(rows, len(names), {"se_slow": slow_basis, "se_process": process})
     return Cell(law.name, strategy, generator.name, names, arrays["estimate"], arrays["se"], arrays["truth"],
                 arrays["target"], n_fits, len(seeds), np.array(flagged, dtype=np.float64), arrays["measured"],
                 arrays["levels"], {k: np.array(v, dtype=np.float64).reshape(-1, len(names)) for k, v in gaps.items()},
-                arrays["se_slow"], arrays["lo"], arrays["hi"], arrays["se_process"])
+                arrays["se_slow"], arrays["lo"], arrays["hi"], arrays["se_process"], arrays["se_estimated"])
+
+
+def _estimated_se(fits: list, law, names) -> list:
+    """The standard errors of ``names`` the fit driver reports for one procedure's ``ok`` fits
+    ``(covariance, slow-misfit statistics)``: each covariance with the procedure's estimated
+    slow misfit added (:func:`.slow_misfit.pool`, :func:`.slow_misfit.added_covariance`;
+    equation error, without statistics, keeps its own)."""
+    variances = slow_misfit.pool([s for _, s in fits])
+    idx = [law.params.index(n) for n in names]
+    out = []
+    for cov, stat in fits:
+        cov = np.asarray(cov, dtype=np.float64)
+        if stat is not None and variances:
+            cov = cov + slow_misfit.added_covariance(stat, variances, list(law.params))
+        out.append(np.sqrt(np.abs(np.diag(cov)[idx])).tolist())
+    return out
 
 
 def _arrays(rows: dict, k: int, optional: dict) -> dict:
@@ -383,7 +408,8 @@ def _arrays(rows: dict, k: int, optional: dict) -> dict:
     return {name: (None if not optional.get(name, True) else v) for name, v in out.items()}
 
 
-_ROWS = ("estimate", "se", "truth", "target", "measured", "levels", "se_slow", "lo", "hi", "se_process")
+_ROWS = ("estimate", "se", "truth", "target", "measured", "levels", "se_slow", "lo", "hi", "se_process",
+         "se_estimated")
 
 
 def _append(rows: dict, gaps: dict, row: dict, gap: dict) -> None:

@@ -57,7 +57,8 @@ def column_norms(X: np.ndarray) -> np.ndarray:
     study's identification by py-spy, most of it that handling and copy)."""
     return np.sqrt(np.add.reduce(X * X, axis=0))
 
-__all__ = ["sandwich", "scores", "long_run", "bandwidth", "noise_meat", "noise_autocovariance", "clean", "HUBER_C"]
+__all__ = ["sandwich", "sensitivity", "scores", "long_run", "bandwidth", "noise_meat", "noise_autocovariance", "clean",
+           "HUBER_C"]
 
 
 def scores(J: np.ndarray, r: np.ndarray, time_index=None) -> np.ndarray:
@@ -321,6 +322,39 @@ def _block_meat(Jn: np.ndarray, r: np.ndarray, U: np.ndarray, blocks):
     return S, L, n
 
 
+def _decomposed(J: np.ndarray, rcond: float):
+    """The column norms of ``J`` (zero columns 1), the column-normalised ``Jn``, its thin SVD
+    ``U, s, Vt`` and the well-conditioned directions ``good`` (singular value above ``rcond``
+    times the largest): what every covariance of :func:`sandwich` inverts."""
+    norms = column_norms(J)
+    norms = np.where(norms > 0, norms, 1.0)
+    Jn = J / norms
+    U, s, Vt = np.linalg.svd(Jn, full_matrices=False)
+    good = s > rcond * s[0] if s.size and s[0] > 0 else np.zeros(J.shape[1], dtype=bool)
+    return norms, Jn, U, s, Vt, good
+
+
+def _normalised_inverse(s: np.ndarray, Vt: np.ndarray, good: np.ndarray) -> np.ndarray:
+    """``H⁺`` of the column-normalised Jacobian on its well-conditioned directions."""
+    V = Vt[good]
+    return (V.T / s[good] ** 2) @ V
+
+
+def sensitivity(J: np.ndarray, B: np.ndarray, rcond: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
+    """``D = H⁺ JᵀB`` (k, q), the first-order move of the least-squares unknowns under an error
+    ``B c`` (m, q) in the residual rows, with the pseudo-inverse of :func:`sandwich`, so that
+    ``D V Dᵀ`` is exactly ``sandwich(J, r, meat=JᵀB V BᵀJ)`` for any ``V`` (q, q); and
+    ``G = Bᵀ(I − Π)B`` (q, q), Π the projector on J's well-conditioned column space: the part of
+    the error the unknowns have not absorbed, which the residual keeps."""
+    J = np.asarray(J, dtype=np.float64)
+    B = np.asarray(B, dtype=np.float64)
+    norms, Jn, U, s, Vt, good = _decomposed(J, rcond)
+    Hinv = _normalised_inverse(s, Vt, good)
+    D = (Hinv @ (Jn.T @ B)) / norms[:, None]
+    UB = U[:, good].T @ B
+    return D, B.T @ B - UB.T @ UB
+
+
 def sandwich(J: np.ndarray, r: np.ndarray, time_index=None, rcond: float = 1e-9, meat=None, noise=None,
              blocks=None):
     """Covariance of the unknowns at a least-squares solution.
@@ -344,12 +378,7 @@ def sandwich(J: np.ndarray, r: np.ndarray, time_index=None, rcond: float = 1e-9,
     """
     J = np.asarray(J, dtype=np.float64)
     r = np.asarray(r, dtype=np.float64)
-    m, k = J.shape
-    norms = column_norms(J)
-    norms = np.where(norms > 0, norms, 1.0)
-    Jn = J / norms
-    U, s, Vt = np.linalg.svd(Jn, full_matrices=False)
-    good = s > rcond * s[0] if s.size and s[0] > 0 else np.zeros(k, dtype=bool)
+    norms, Jn, U, s, Vt, good = _decomposed(J, rcond)
     degenerate = set()
     for i in np.nonzero(~good)[0]:
         degenerate |= set(np.nonzero(np.abs(Vt[i]) > 0.1)[0].tolist())
@@ -359,8 +388,7 @@ def sandwich(J: np.ndarray, r: np.ndarray, time_index=None, rcond: float = 1e-9,
         S, L, n_scores = _block_meat(Jn, r, U[:, good], blocks)
     else:
         S, L, n_scores = _meat(Jn, r, U[:, good], time_index, noise, 0)
-    V = Vt[good]
-    Hinv = (V.T / s[good] ** 2) @ V
+    Hinv = _normalised_inverse(s, Vt, good)
     cov = Hinv @ S @ Hinv
     cov = cov / norms[:, None] / norms[None, :]
     condition = float(s[0] / s[-1]) if s.size and s[-1] > 0 else float("inf")

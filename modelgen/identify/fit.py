@@ -36,7 +36,7 @@ import numpy as np
 
 from ..data.validate import READER_COLUMNS
 from ..errors import ApplicationFailure, UserError
-from . import adequacy, admissible
+from . import adequacy, admissible, slow_misfit
 from .base import ApplicationFit, Estimator, FitOptions, PreparedLaw, Signals, failed, flag_bounds, prepare
 from .equation_error import BatchRefit, EquationError
 from .least_squares import AlgebraicLeastSquares, OutputError
@@ -484,8 +484,8 @@ def _fit_each(apps, laws: dict, opts: FitOptions, finish) -> list[dict]:
                     row[name] = _finished_failure(finish, name, law, opts, stage)
                     continue
                 try:
-                    row[name] = finish(name, _checked(stage, app, prepared[name], opts, signals,
-                                                      checks.get((i, name))))
+                    row[name] = finish(name, _with_slow_statistics(
+                        _checked(stage, app, prepared[name], opts, signals, checks.get((i, name))), opts))
                 except UserError:
                     raise
                 except Exception as exc:  # one bad application must not stop the procedure
@@ -493,6 +493,17 @@ def _fit_each(apps, laws: dict, opts: FitOptions, finish) -> list[dict]:
                     row[name] = _finished_failure(finish, name, law, opts, record)
             out.append(row)
     return out
+
+
+def _with_slow_statistics(est: Estimator, opts: FitOptions) -> Estimator:
+    """``est`` with its share of the procedure's slow-misfit estimate in its diagnostics
+    (:func:`.slow_misfit.statistics`; an ``ok`` least-squares fit, ``slow_misfit`` on), which
+    :func:`fit_procedure` and the study pool over the procedure (:func:`.slow_misfit.apply`)."""
+    if opts.slow_misfit and est.status_ == "ok" and isinstance(est, (OutputError, AlgebraicLeastSquares)):
+        stat = slow_misfit.statistics(est)
+        if stat is not None:
+            est.diagnostics_[slow_misfit.KEY] = stat
+    return est
 
 
 def _finished_failure(finish, name: str, law, opts: FitOptions, record):
@@ -624,6 +635,8 @@ def fit_procedure(procedure, law, executor=None, options=None, chunk_size: int =
     if len(each) < len(laws):
         rows = _fit_joint(apps, laws, rows, opts, executor, -(-len(apps) // chunk_size) if not each else 0,
                           progress)
+    for name in each:
+        slow_misfit.apply([row[name] for row in rows])
     return [row["law"] for row in rows] if single else rows
 
 

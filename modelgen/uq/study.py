@@ -925,6 +925,10 @@ def _identify(apps, prepared: dict, options: StudyOptions, executor: Executor,
     for part in parts:
         for rec in part:
             by_model[rec.model].append(rec)
+    from ..identify import slow_misfit
+
+    for records in by_model.values():      # each procedure's slow misfit, from its own fits
+        slow_misfit.apply(records)
     return by_model
 
 

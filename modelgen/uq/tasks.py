@@ -52,6 +52,8 @@ class AppRecord:
     posterior: tuple | None = None
     borrowed: tuple = ()
     likelihood: dict | None = None
+    slow_misfit: dict | None = None   # the fit's share of the procedure's slow misfit (identify.slow_misfit),
+    #                                   dropped once the study has pooled it
 
     @property
     def usable(self) -> bool:
@@ -95,7 +97,8 @@ def band_record(model: str, estimator, alphas) -> AppRecord:
     point of the transformation-method grid over its bands (:class:`~.fuzzy.Grid`)."""
     fit = estimator.result()
     rec = AppRecord(model, int(fit.application), fit.status, fit.reason, coulomb=dict(fit.coulomb),
-                    strategy=fit.strategy, covariance=fit.covariance, likelihood=fit.likelihood)
+                    strategy=fit.strategy, covariance=fit.covariance, likelihood=fit.likelihood,
+                    slow_misfit=fit.diagnostics.pop("slow_misfit", None))
     rec.params = {k: float(v) for k, v in fit.params.items()}
     rec.adequacy = {k: float(v) for k, v in fit.diagnostics.items()
                     if k.startswith("adequacy_") or k in ("n_undefined", "undefined_s", "n_at_rest")}

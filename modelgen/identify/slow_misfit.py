@@ -1,0 +1,226 @@
+"""The slow misfit of a procedure's fits, estimated from the procedure itself.
+
+A law fitted to one application misses what varies slowly within it — a friction level that
+wanders (pad memory, a transfer film), a cycle, a sensor that drifts — and takes part of it
+into its parameters. That part leaves no trace in the application's residual, but the rest
+does, and the error is random from one application to the next with a size common to the
+procedure, so the procedure's applications together show it. Per output the slow error is
+modelled as ``Σ_q c_q P_q(s)``, ``P_q`` the Legendre polynomial of degree q = 1 …
+:data:`DEGREE` over the application (s its time mapped onto [-1, 1]; degree 0 is the
+application's level, which its parameters are), with independent coefficients of one
+variance ``v`` per output and procedure. The residual's components on that basis,
+``u = Bᵀr``, have
+
+    E[u uᵀ] = v G G + σ² G,   G = Bᵀ(I − Π)B
+
+(``B`` the basis in the residual's rows, weighted like them; Π the projector on the
+Jacobian's column space: the part of the error the unknowns absorbed is missing from the
+residual; σ² the noise's level at low frequency, from the residual's first differences).
+Summed over the procedure's ``ok`` applications this is linear in ``v``: a least squares
+over the Q² entries (:func:`pool`). Each application's unknowns then move by ``D c``,
+``D = H⁺JᵀB``, and their covariance gains ``v D Dᵀ`` — the sandwich of
+:func:`.covariance.sandwich` with the known meat ``v JᵀB BᵀJ`` (:func:`.covariance.sensitivity`
+gives ``D`` with its pseudo-inverse). Shrinkage: the estimate less :data:`SIGNIFICANCE`
+standard errors of itself under noise alone, floored at 0 — a procedure whose data carry no
+slow misfit, or too few applications to tell it from the noise, keeps the noise's standard
+errors.
+
+Per application (:func:`statistics`, where the fit ran: a (Q,)-vector, two (Q, Q) matrices
+and the (k, Q) sensitivity per output) and per procedure (:func:`apply`, on the records,
+once every fit is back). Least-squares strategies only (output error, algebraic least
+squares: a residual in the outputs' units); equation error's residual is a derivative and
+keeps its noise-only covariance (docs/identification.md, *Standard errors*).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .covariance import sensitivity
+
+__all__ = ["DEGREE", "SIGNIFICANCE", "statistics", "pool", "added_covariance", "apply", "KEY"]
+
+#: degrees of the slow basis (Legendre polynomials of degree 1 … DEGREE per output)
+DEGREE = 10
+#: an estimated variance within this many of its null standard errors of 0 is taken as 0
+SIGNIFICANCE = 2.0
+#: the diagnostics key of an application's statistics
+KEY = "slow_misfit"
+
+
+def _legendre(times: np.ndarray, degree: int) -> np.ndarray:
+    """(n, degree): Legendre polynomials of degree 1 … ``degree`` at ``times`` mapped onto [-1, 1]."""
+    t = np.asarray(times, dtype=np.float64)
+    span = float(t[-1] - t[0]) if t.size > 1 else 0.0
+    x = 2.0 * (t - t[0]) / span - 1.0 if span > 0 else np.zeros(t.size)
+    out = np.empty((x.size, degree))
+    p0, p1 = np.ones_like(x), x
+    for q in range(1, degree + 1):
+        out[:, q - 1] = p1
+        p0, p1 = p1, ((2 * q + 1) * x * p1 - q * p0) / (q + 1)
+    return out
+
+
+def _low_frequency_level(x: np.ndarray) -> float:
+    """The noise's spectral level at low frequency (its long-run variance) from a residual
+    series ``x`` that also holds slow structure: from its first differences, which remove
+    the slow part, robustly (median absolute deviation) — ``var(Δe) = 2σ²(1 − ρ)`` and
+    ``corr(Δe_t, Δe_{t−1}) = −(1 − ρ)/2`` for AR(1) noise of correlation ρ, whose long-run
+    variance is ``σ² (1 + ρ)/(1 − ρ)``."""
+    d = np.diff(x)
+    if d.size < 8:
+        return float(np.mean(x * x)) if x.size else 0.0
+    scale = 1.4826 * np.median(np.abs(d - np.median(d)))
+    var_d = scale * scale
+    a, b = d[:-1], d[1:]
+    den = float(np.sqrt((a @ a) * (b @ b)))
+    corr = float(a @ b / den) if den > 0 else -0.5
+    rho = float(np.clip(1.0 + 2.0 * corr, -0.5, 0.9))
+    return var_d / (2.0 * (1.0 - rho)) * (1.0 + rho) / (1.0 - rho)
+
+
+def _layout(est):
+    """(times (T,), weights W (p, T), outputs) of a least-squares fit's residual rows
+    (sample-major, row ``t·p + o``), or None."""
+    W = getattr(est, "W_", None)
+    sol = getattr(est, "solution_", None)
+    if W is None or sol is None or getattr(sol, "J", None) is None:
+        return None
+    grid = getattr(est, "grid_", None)
+    times = np.asarray(grid.time, dtype=np.float64) if grid is not None else np.arange(W.shape[1], dtype=np.float64)
+    outputs = list(est.law.outputs) if grid is not None else ["coefficient"]
+    if len(outputs) != W.shape[0]:
+        outputs = [f"output{o}" for o in range(W.shape[0])]
+    return times, np.asarray(W, dtype=np.float64), outputs
+
+
+def statistics(est, degree: int = DEGREE) -> dict | None:
+    """One least-squares fit's share of the procedure's estimate: per output its residual's
+    components on the slow basis ``u`` (p, Q), ``G`` (p, Q, Q), the noise's low-frequency
+    level ``noise`` (p,) and the parameters' sensitivity ``D`` (p, k, Q) in the parameters'
+    units (``params``: their names, the fit's free parameters). None without a residual
+    layout or a covariance."""
+    layout = _layout(est)
+    if layout is None or est.covariance_ is None or getattr(est, "transform_", None) is None:
+        return None
+    times, W, outputs = layout
+    sol = est.solution_
+    J = np.asarray(sol.J, dtype=np.float64)
+    r = np.asarray(sol.r, dtype=np.float64)
+    p, T = W.shape
+    if r.size != p * T or T < 2 * degree + 2:
+        return None
+    P = _legendre(times, degree)
+    B = np.zeros((r.size, p * degree))
+    for o in range(p):
+        B[o::p, o * degree:(o + 1) * degree] = W[o][:, None] * P
+    D, G = sensitivity(J, B, est.options.rcond)
+    names = list(est.transform_.names)
+    k = len(names)
+    factor = est.transform_.jacobian_factor(sol.theta[:k])
+    D = D[:k] * factor[:, None]
+    u = B.T @ r
+    noise = np.empty(p)
+    for o in range(p):
+        seen = W[o] > 0
+        noise[o] = _low_frequency_level(r[o::p][seen])
+    blocks = [slice(o * degree, (o + 1) * degree) for o in range(p)]
+    return {"outputs": outputs, "params": names, "degree": degree,
+            "u": np.stack([u[b] for b in blocks]), "G": np.stack([G[b, b] for b in blocks]),
+            "noise": noise, "D": np.stack([D[:, b] for b in blocks])}
+
+
+def pool(stats: list, significance: float = SIGNIFICANCE) -> dict:
+    """The procedure's slow-error variance per output, name -> (Q,) (one variance ``v`` for
+    every degree), from the :func:`statistics` of its applications (None entries skipped):
+    the method of moments over every entry of the summed second moments,
+
+        Σ_a (u uᵀ − σ² G) = v Σ_a G G   (least squares over the Q² entries),
+
+    then reduced by ``significance`` times its standard error under noise alone (``u`` Gaussian
+    of covariance ``σ² G``: ``cov(u_i u_j, u_k u_l) = C_ik C_jl + C_il C_jk``) and floored at 0."""
+    stats = [s for s in stats if s is not None]
+    if not stats:
+        return {}
+    out = {}
+    for o, name in enumerate(stats[0]["outputs"]):
+        mine = [s for s in stats if len(s["outputs"]) > o and s["outputs"][o] == name]
+        Q = mine[0]["degree"]
+        G = np.stack([s["G"][o] for s in mine])                    # (n, Q, Q)
+        C = G * np.array([s["noise"][o] for s in mine])[:, None, None]
+        u = np.stack([s["u"][o] for s in mine])
+        y = np.einsum("ai,aj->ij", u, u) - C.sum(axis=0)
+        x = np.einsum("aij,ajk->ik", G, G)
+        # var(uᵀ x u) = 2 tr(x C x C) for Gaussian u of covariance C, x symmetric
+        xC = np.einsum("ij,ajk->aik", x, C)
+        null = 2.0 * float(np.einsum("aij,aji->", xC, xC))
+        xx = float(np.sum(x * x))
+        if not xx > 0:
+            continue
+        v = float(np.sum(x * y)) / xx
+        out[name] = np.full(Q, max(v - significance * np.sqrt(max(null, 0.0)) / xx, 0.0))
+    return out
+
+
+def added_covariance(stat: dict, variances: dict, params: list) -> np.ndarray:
+    """``Σ_o D_o diag(v_o) D_oᵀ`` (n, n) in the order of ``params`` (the law's parameters;
+    those the fit did not free are 0)."""
+    n = len(params)
+    out = np.zeros((n, n))
+    idx = [params.index(name) for name in stat["params"]]
+    for o, name in enumerate(stat["outputs"]):
+        v = variances.get(name)
+        if v is None:
+            continue
+        D = stat["D"][o]
+        out[np.ix_(idx, idx)] += (D * v[None, :]) @ D.T
+    return out
+
+
+def apply(records: list) -> dict:
+    """Add each record's share of its procedure's slow misfit (:func:`pool` over the records
+    that are ``ok`` and carry :func:`statistics`: ``diagnostics[KEY]`` of an
+    ``ApplicationFit``, the attribute ``slow_misfit`` of the study's record) to its
+    ``covariance`` (law parameters' order, as ``params``), in place, with its least-squares
+    intervals ``estimate ± 1.96 se`` where it has ``intervals``; the statistics are then
+    dropped from the record. Returns the pooled variances (output -> (Q,))."""
+    stats = [_take(rec) for rec in records]
+    used = [s for s, rec in zip(stats, records) if s is not None and getattr(rec, "status", "") == "ok"]
+    variances = pool(used)
+    if not any(np.any(v > 0) for v in variances.values()):
+        return variances
+    for rec, s in zip(records, stats):
+        if s is None or getattr(rec, "covariance", None) is None:
+            continue
+        extra = added_covariance(s, variances, list(rec.params))
+        if not np.any(extra):
+            continue
+        rec.covariance = np.asarray(rec.covariance, dtype=np.float64) + extra
+        if isinstance(getattr(rec, "intervals", None), dict):
+            rec.intervals = _symmetric(rec, rec.covariance)
+    return variances
+
+
+def _take(rec):
+    """A record's statistics, removed from it (None where it has none)."""
+    diag = getattr(rec, "diagnostics", None)
+    if isinstance(diag, dict) and KEY in diag:
+        return diag.pop(KEY)
+    found = getattr(rec, KEY, None)
+    if found is not None:
+        setattr(rec, KEY, None)
+    return found
+
+
+def _symmetric(rec, cov: np.ndarray) -> dict:
+    """The least-squares intervals ``estimate ± 1.96 se`` with the widened covariance (a
+    parameter not determined keeps its NaN interval, a fixed one its point)."""
+    out = dict(rec.intervals)
+    for j, name in enumerate(rec.params):
+        value = rec.params[name]
+        lo, hi = out.get(name, (np.nan, np.nan))
+        if not np.isfinite(value) or not (np.isfinite(lo) and np.isfinite(hi)) or lo == hi:
+            continue
+        half = 1.959964 * float(np.sqrt(max(cov[j, j], 0.0)))
+        out[name] = (value - half, value + half)
+    return out

@@ -1,0 +1,190 @@
+"""The procedure's slow misfit in the least-squares standard errors (modelgen.identify.slow_misfit).
+
+Checked against an independent numpy computation written from docs/identification.md
+(*Standard errors*, *The slow misfit, estimated from the procedure*): a linear procedure whose
+applications share a slow error of known variance, its moment estimate and the widened
+covariances; and on a generated Ostermeyer procedure with the model-error process, that the
+fit driver reports the widened covariance (the estimator's own covariance before).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+
+from modelgen.identify import covariance, slow_misfit
+from modelgen.identify.base import ApplicationFit
+
+
+@dataclass
+class _Transform:
+    names: tuple
+
+    def jacobian_factor(self, theta):
+        return np.ones(len(self.names))
+
+
+@dataclass
+class _Solution:
+    J: np.ndarray
+    r: np.ndarray
+    theta: np.ndarray
+
+
+@dataclass
+class _Law:
+    params: tuple
+    outputs: dict = field(default_factory=dict)
+
+
+@dataclass
+class _Options:
+    rcond: float = 1e-9
+
+
+class _Fit:
+    """An algebraic least-squares fit's layout (one output, every sample a row)."""
+
+    def __init__(self, J, r, names):
+        self.W_ = np.ones((1, J.shape[0]))
+        self.grid_ = None
+        self.solution_ = _Solution(J, r, np.zeros(J.shape[1]))
+        self.law = _Law(tuple(names))
+        self.transform_ = _Transform(tuple(names))
+        self.options = _Options()
+        self.covariance_ = np.linalg.inv(J.T @ J)
+
+
+def _legendre(n, degree):
+    x = np.linspace(-1.0, 1.0, n)
+    return np.stack([np.polynomial.legendre.legval(x, np.eye(degree + 1)[q]) for q in range(1, degree + 1)], axis=1)
+
+
+def _procedure(seed, n_apps=12, m=400, v=0.0, sigma=1.0, degree=slow_misfit.DEGREE):
+    """Linear applications r = (I − Π)(B c + e): a level and a short transient as the
+    unknowns, a slow error of variance ``v`` per Legendre degree, white noise ``sigma``."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 1.0, m)
+    B = _legendre(m, degree)
+    fits, truth = [], []
+    for _ in range(n_apps):
+        t0 = rng.uniform(0.2, 0.8)
+        J = np.stack([np.ones(m), np.exp(-((t - t0) / 0.05) ** 2), t * np.exp(-t / rng.uniform(0.2, 0.6))], axis=1)
+        y = B @ (np.sqrt(v) * rng.standard_normal(degree)) + sigma * rng.standard_normal(m)
+        beta = np.linalg.lstsq(J, y, rcond=None)[0]
+        fits.append(_Fit(J, y - J @ beta, ("level", "peak", "rise")))
+        truth.append(beta)
+    return fits, B
+
+
+def _independent(fits, B, significance=slow_misfit.SIGNIFICANCE):
+    """The estimate by the documented formulas, in plain numpy: per application ``u = Bᵀr``,
+    ``G = Bᵀ(I − Π)B`` (Π = J(JᵀJ)⁻¹Jᵀ), the noise's level from the MAD of the first
+    differences with its AR(1) correction (their lag-1 correlation uncentred: mean about 0);
+    ``v`` the least squares of Σ(uuᵀ − σ²G) on ΣG² over the entries, less ``significance``
+    null standard errors (Gaussian u, Σ 2 tr(xCxC));
+    each covariance plus ``v D Dᵀ``, D = (JᵀJ)⁻¹JᵀB."""
+    x, y, parts = 0.0, 0.0, []
+    for f in fits:
+        J, r = f.solution_.J, f.solution_.r
+        Pi = J @ np.linalg.solve(J.T @ J, J.T)
+        G = B.T @ (np.eye(J.shape[0]) - Pi) @ B
+        u = B.T @ r
+        d = np.diff(r)
+        var_d = (1.4826 * np.median(np.abs(d - np.median(d)))) ** 2
+        corr = d[:-1] @ d[1:] / np.sqrt((d[:-1] @ d[:-1]) * (d[1:] @ d[1:]))      # differences: mean 0
+        rho = np.clip(1.0 + 2.0 * corr, -0.5, 0.9)
+        s2 = var_d / (2 * (1 - rho)) * (1 + rho) / (1 - rho)
+        x = x + G @ G
+        y = y + np.outer(u, u) - s2 * G
+        parts.append((s2 * G, np.linalg.solve(J.T @ J, J.T @ B)))
+    null = sum(2.0 * np.trace(x @ C @ x @ C) for C, _ in parts)
+    v = max((np.sum(x * y) - significance * np.sqrt(null)) / np.sum(x * x), 0.0)
+    return v, [f.covariance_ + v * D @ D.T for f, (_, D) in zip(fits, parts)]
+
+
+def _records(fits):
+    out = []
+    for i, f in enumerate(fits):
+        names = f.law.params
+        params = dict(zip(names, np.ones(len(names))))
+        rec = ApplicationFit(i + 1, "linear", "ok", "", params, {slow_misfit.KEY: slow_misfit.statistics(f)},
+                             covariance=f.covariance_.copy(), strategy="algebraic",
+                             intervals={n: (0.0, 2.0) for n in names})
+        out.append(rec)
+    return out
+
+
+def test_sensitivity_is_the_known_meat_sandwich():
+    rng = np.random.default_rng(3)
+    J = rng.standard_normal((200, 4)) * [1.0, 10.0, 0.1, 3.0]
+    B = _legendre(200, 5)
+    V = np.diag(rng.uniform(0.1, 2.0, 5))
+    D, G = covariance.sensitivity(J, B)
+    known = covariance.sandwich(J, np.zeros(200), meat=J.T @ B @ V @ B.T @ J)[0]
+    np.testing.assert_allclose(D @ V @ D.T, known, rtol=1e-10, atol=1e-14)
+    Pi = J @ np.linalg.solve(J.T @ J, J.T)
+    np.testing.assert_allclose(G, B.T @ (np.eye(200) - Pi) @ B, rtol=1e-9, atol=1e-9)
+
+
+def test_procedure_estimate_matches_independent_numpy():
+    fits, B = _procedure(11, v=0.02)
+    v_ind, covs = _independent(fits, B)
+    assert v_ind > 0.005                     # the slow error is there and seen
+    records = _records(fits)
+    variances = slow_misfit.apply(records)
+    np.testing.assert_allclose(variances["coefficient"], v_ind, rtol=1e-8)
+    for rec, cov in zip(records, covs):
+        np.testing.assert_allclose(rec.covariance, cov, rtol=1e-8)
+        assert slow_misfit.KEY not in rec.diagnostics
+        se = np.sqrt(cov[1, 1])
+        assert rec.intervals["peak"] == pytest.approx((1.0 - 1.959964 * se, 1.0 + 1.959964 * se), rel=1e-9)
+    # the level's standard error is the noise's (a constant is no slow error); the slope-like
+    # unknown's grows by a factor the noise alone would not give
+    grown = [np.sqrt(r.covariance[2, 2] / f.covariance_[2, 2]) for r, f in zip(records, fits)]
+    assert np.median(grown) > 1.5
+
+
+def test_no_slow_error_leaves_standard_errors():
+    """White noise alone: the estimate is within its null standard errors and taken as 0."""
+    grown = []
+    for seed in range(6):
+        fits, B = _procedure(100 + seed, v=0.0)
+        records = _records(fits)
+        slow_misfit.apply(records)
+        grown += [np.sqrt(np.diag(r.covariance) / np.diag(f.covariance_)) for r, f in zip(records, fits)]
+    assert np.median(grown) == pytest.approx(1.0, abs=1e-12)
+    assert np.max(grown) < 1.1
+
+
+@pytest.mark.slow
+def test_fit_driver_widens_output_error_under_model_error():
+    """On a generated Ostermeyer procedure with the model-error process, output error's
+    standard errors from the fit driver are its own covariance plus the procedure's estimate
+    (and, with ``slow_misfit`` off, its own: the covariance before)."""
+    from modelgen import load_model
+    from modelgen.identify import calibration
+    from modelgen.identify.fit import fit_procedure, prepare
+    from modelgen.paths import models_dir
+
+    params = {"alpha": (1.0e-4, 0.15), "beta": (3000.0, 0.06), "gamma": (10.7, 0.04), "delta": (0.08, 0.10),
+              "epsilon": (0.04, 0.08), "T0": (110.0, 0.04)}
+    g = calibration.Generator("default", str(models_dir() / "ostermeyer.toml"), "ak_master", params, {}, True, 8)
+    apps = calibration.applications(g.generate(1000))
+    law = prepare(load_model("hoffmann_ostermeyer").law)
+    options = {"strategy": "output-error"}
+    on = fit_procedure(apps, law, options=options)
+    off = fit_procedure(apps, law, options={**options, "slow_misfit": False})
+    ok = [(a, b) for a, b in zip(on, off) if a.status == "ok"]
+    assert len(ok) >= 6
+    ratio = np.array([np.sqrt(np.diag(a.covariance) / np.diag(b.covariance)) for a, b in ok])
+    assert np.all(ratio >= 1.0 - 1e-12)
+    assert np.median(ratio[:, law.params.index("alpha")]) > 1.5
+    for a, b in ok:
+        assert slow_misfit.KEY not in a.diagnostics and slow_misfit.KEY not in b.diagnostics
+        j = law.params.index("beta")
+        se = np.sqrt(a.covariance[j, j])
+        assert a.intervals["beta"] == pytest.approx((a.params["beta"] - 1.959964 * se,
+                                                     a.params["beta"] + 1.959964 * se), rel=1e-9)
