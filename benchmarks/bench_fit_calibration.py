@@ -18,7 +18,10 @@ level and mean COF / temperature sensor offsets folded in
 (:func:`as_measured`, :data:`EFFECTIVE_LAWS`), and says how far the target lies from
 it. ``--decompose`` splits that distance into the parts of the within-application variation
 (the patch's ramp and cycles, the sensor drifts' slopes); ``--slow-basis Q`` measures a
-candidate standard error that counts the residual's slow structure as an error.
+candidate standard error that counts the residual's slow structure as an error. A table
+sets the product's standard errors (the fit driver's: each covariance with the slow misfit
+estimated from its procedure's own fits, :mod:`modelgen.identify.slow_misfit`) beside the
+noise-only ones and, with ``--process``, the generator's known process's.
 
 Generators (every one carries the law's states over between applications; the
 rate-and-state law heals theta in the pauses, ``pause = "law"`` in its file):
