@@ -633,23 +633,59 @@ class OutputError(_LeastSquares):
             return self
         self._set_window_means()
         if not self._solve(self.start_params_):
+            if self._diverged_at_start():           # the grid does not resolve the law at its start
+                self._resolved_refit(application, signals, self._start_relaxations(), stride, True)
             return self
         worst = self._step_relaxations()
-        finer = _grid.stride_for(worst, stride)
-        if finer < stride:                          # the grid is coarse for the fitted law's relaxation
-            self.options = dataclasses.replace(opts, oe_step=finer * signals.dt)
-            self.fit(application, signals)
-            self.diagnostics_.setdefault("oe_step_law", self.options.oe_step)
-            return self
-        need = min(int(np.ceil(worst / SUBSTEP_RELAXATIONS)), MAX_SUBSTEPS) if worst > _grid.MAX_STEP_RELAXATIONS else 1
-        if self.substeps < need and self.status_ in ("ok", "non-identifiable"):
-            self.substeps = need                    # the finest grid: RK4 sub-steps between its nodes
-            self.fit(application, signals)
-            self.diagnostics_["oe_substeps"] = self.substeps
+        if self._resolved_refit(application, signals, worst, stride, self.status_ in ("ok", "non-identifiable")):
             return self
         self._not_resolved(worst, stride, signals.dt)
         self._finish(signals)
         return self
+
+    def _resolved_refit(self, application, signals, worst: float, stride: int, substep: bool) -> bool:
+        """The fit again on a grid that resolves ``worst`` (the longest interval in the law's
+        relaxation times): a finer stride, else on the finest grid RK4 sub-steps between its
+        nodes (``substep``); False where the grid already does (or can do no better)."""
+        finer = _grid.stride_for(worst, stride)
+        if finer < stride:                          # the grid is coarse for the law's relaxation
+            self.options = dataclasses.replace(self.options, oe_step=finer * signals.dt)
+            self.fit(application, signals)
+            self.diagnostics_.setdefault("oe_step_law", self.options.oe_step)
+            return True
+        need = min(int(np.ceil(worst / SUBSTEP_RELAXATIONS)), MAX_SUBSTEPS) if worst > _grid.MAX_STEP_RELAXATIONS else 1
+        if self.substeps < need and substep:
+            self.substeps = need                    # the finest grid: RK4 sub-steps between its nodes
+            self.fit(application, signals)
+            self.diagnostics_["oe_substeps"] = self.substeps
+            return True
+        return False
+
+    def _diverged_at_start(self) -> bool:
+        """The least squares failed at its start point (residual or normal equations not finite
+        there, before any step)."""
+        solution = getattr(self, "solution_", None)
+        return solution is not None and solution.iterations == 0 and not np.isfinite(solution.cost)
+
+    def _start_relaxations(self) -> float:
+        """:func:`.grid.step_relaxations` at the start parameters along the measured states
+        (the simulation from the start can already have overflowed; an unmeasured state where
+        its simulation is finite). The explicit RK4 steps diverge where an interval is several
+        relaxation times: the Ostermeyer law at a quarter of its gamma on its own 10-s stops
+        (``benchmarks/bench_adequacy.py``: 100-300 N at 3-8 m/s, alpha (beta + |F_n v|) up to
+        240 1/s) is 11-19 relaxation times per 0.1-s step at the equation-error estimate, and the
+        start overflowed (6 of 10 applications failed there, with a start within 10 % of the
+        truth) before the grid was ever refined for the law."""
+        law = self.law
+        p = np.array([self.start_params_.get(k, law.defaults.get(k, np.nan)) for k in law.params], dtype=np.float64)
+        with np.errstate(all="ignore"):
+            X, _ = self.simulate(p)
+        X = np.array(X, dtype=np.float64)
+        names = list(law.outputs)
+        for i, state in enumerate(law.states):
+            if state in names:
+                X[i] = self.y_[names.index(state)]
+        return _grid.step_relaxations(self.casadi_, p, X, self.u_, self.dt_)
 
     def _step_relaxations(self) -> float:
         """:func:`.grid.step_relaxations` at the solution (the law's relaxation along the record)."""
