@@ -122,14 +122,43 @@ def _info_lines(summary: dict, per_application: bool, plot_out) -> list[str]:
     if "profile" in summary:
         lines += _profile_lines(summary, per_application)
     lines += _preparation_lines(summary["preparation"], summary.get("n_ok", summary["n_applications"]))
-    problems = summary["problems"]
-    lines.append(f"problems      {len(problems) or 'none'}")
-    lines += [f"  {p}" for p in problems]
+    lines += _problem_lines(summary)
     if per_application:
         lines += _application_lines(summary["applications"])
     if plot_out:
         lines.append(f"plot          {plot_out}")
     return lines
+
+
+#: failed applications listed one by one by ``data info``; beyond, one line per kind of problem
+PROBLEM_LINES = 20
+
+
+def _problem_lines(summary: dict) -> list[str]:
+    """The problems: one line per failed application when there are at most
+    :data:`PROBLEM_LINES`, else one line per kind (how many, and the first), and a file
+    without an application that can be identified says so in one line."""
+    problems = summary["problems"]
+    lines = [f"problems      {len(problems) or 'none'}"]
+    n_failed, kinds = summary["n_failed"], summary.get("problem_kinds")
+    if n_failed > PROBLEM_LINES and kinds:
+        lines += [f"  {k['kind']}: {k['count']} application(s), the first {k['first']}" for k in kinds]
+        lines += [f"  {p}" for p in problems if not p.startswith("application ") or p.startswith("application ids")]
+    else:
+        lines += [f"  {p}" for p in problems]
+    if summary["n_applications"] and not summary["n_ok"] and kinds:
+        lines.append("usable        none: " + _no_usable_text(summary))
+    return lines
+
+
+def _no_usable_text(summary: dict) -> str:
+    """``no usable application out of N (reasons: kind ×k, ...)``: nothing in the file can be
+    identified."""
+    shown = "; ".join(f"{k['kind']} ×{k['count']}" for k in summary["problem_kinds"][:3])
+    more = len(summary["problem_kinds"]) - 3
+    shown += f"; {more} other kind(s)" if more > 0 else ""
+    return (f"no application of the {summary['n_applications']} can be identified (reasons: {shown}); "
+            "`modelgen fit` and `modelgen run` refuse the file")
 
 
 @command.command("info")

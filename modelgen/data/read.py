@@ -34,7 +34,7 @@ import numpy as np
 from ..errors import NOT_TEXT_NAME, DataFileError, UserError
 from .options import ReadOptions
 from .timegrid import FileLines
-from .validate import READER_COLUMNS, Preparation, apply_preparation, prepare_application
+from .validate import READER_COLUMNS, Preparation, apply_preparation, prepare_application, too_short
 
 #: documented columns and their units
 COLUMNS = ("time", "application", "mu", "temperature", "normal_force", "velocity")
@@ -1084,6 +1084,67 @@ def _summarise(app_id: int, arrays: dict, first_row, options: ReadOptions,
         return _summary(app_id, arrays, first, prep, finite, power)
 
 
+#: applications with fewer rows than this are summarised in bulk (:func:`_index`): every
+#: statistic one reduction over many applications, numpy's own mean below 8 terms (where its
+#: pairwise sum is the plain one)
+BULK_ROWS = 8
+#: applications per bulk summary
+BULK_SIZE = 4096
+
+
+def _index(runs, options: ReadOptions) -> list[ApplicationSummary]:
+    """The :class:`ApplicationSummary` of every run ``(id, arrays, first row)``: runs of fewer
+    than :data:`BULK_ROWS` rows (too short to be analysed, failed at once) in bulk, so a file of
+    200 000 one-row applications is indexed without 200 000 passes of the per-application
+    preparation; the others by :func:`_summarise`."""
+    out, pending = [], []
+    for app_id, arrays, first_row in runs:
+        if len(arrays["time"]) < BULK_ROWS and not isinstance(first_row, FileLines):
+            pending.append((app_id, arrays, first_row))
+            if len(pending) >= BULK_SIZE:
+                out += _bulk_short(pending, options)
+                pending = []
+            continue
+        if pending:
+            out += _bulk_short(pending, options)
+            pending = []
+        out.append(_summarise(app_id, arrays, first_row, options))
+    return out + (_bulk_short(pending, options) if pending else [])
+
+
+def _bulk_short(runs: list, options: ReadOptions) -> list[ApplicationSummary]:
+    """:func:`_summarise` of many runs of fewer than :data:`BULK_ROWS` rows at once, with the
+    same numbers: their preparation fails them as too short, their statistics are over their
+    values, reduced along the rows of one (applications, rows) array per length (numpy's mean
+    along a row is its mean of the row alone); a run with a non-finite value or no row goes
+    the general way."""
+    lengths = np.array([len(a["time"]) for _, a, _ in runs], dtype=np.int64)
+    out: list = [None] * len(runs)
+    for length in np.unique(lengths):
+        rows = np.flatnonzero(lengths == length)
+        if not length:
+            continue
+        block = {k: np.concatenate([runs[r][1][k] for r in rows]).astype(np.float64, copy=False).reshape(-1, length)
+                 for k in SIGNALS}
+        with np.errstate(over="ignore", invalid="ignore"):
+            power = np.abs(block["normal_force"] * block["velocity"])
+            finite = np.isfinite(power).all(axis=1)
+            for v in block.values():
+                finite &= np.isfinite(v).all(axis=1)
+            stats = {k: (v.mean(axis=1), v.min(axis=1), v.max(axis=1)) for k, v in block.items()}
+            mean_power = power.mean(axis=1)
+        for j in np.flatnonzero(finite):
+            app_id, arrays, first_row = runs[rows[j]]
+            prep = too_short(int(length), arrays["time"])
+            out[rows[j]] = ApplicationSummary(
+                id=app_id, first_row=first_row, n_samples=int(length), rate_hz=prep.rate_hz, status=prep.status,
+                reason=prep.reason, t_start=float(stats["time"][1][j]), t_end=float(stats["time"][2][j]),
+                mean={n: float(stats[n][0][j]) for n in SIGNALS[1:]},
+                min={n: float(stats[n][1][j]) for n in SIGNALS[1:]},
+                max={n: float(stats[n][2][j]) for n in SIGNALS[1:]}, mean_power=float(mean_power[j]), preparation=prep)
+    return [o if o is not None else _summarise(*run, options) for o, run in zip(out, runs)]
+
+
 def _summary(app_id, arrays, first_row, prep, finite, power) -> ApplicationSummary:
     stat = lambda f, v: float(f(v)) if v.size else float("nan")  # noqa: E731
     return ApplicationSummary(
@@ -1214,10 +1275,7 @@ class Procedure:
         if cached is not None:
             self.index, self._sha256 = cached
             return
-        self.index: list[ApplicationSummary] = [
-            _summarise(app_id, arrays, first_row, self.options)
-            for app_id, arrays, first_row in self._runs()
-        ]
+        self.index: list[ApplicationSummary] = _index(self._runs(), self.options)
         if sum(a.n_samples for a in self.index) >= INDEX_CACHE_MIN_ROWS:
             _store_index(self.path, self.columns, self.options, self.index, self.sha256)
 
@@ -1321,6 +1379,7 @@ class Procedure:
             "preparation": self.preparation(),
             "failure_reasons": dict(reason_counts(a.reason for a in idx if a.status != "ok")),
             "problems": _problems(idx),
+            "problem_kinds": problem_kinds(idx),
         }
         if per_application:
             out["applications"] = [_application_record(a) for a in idx]
@@ -1421,6 +1480,30 @@ def _problems(index: list[ApplicationSummary]) -> list[str]:
     if skipped:
         problems.append(skipped)
     return problems
+
+
+def problem_kinds(index: list[ApplicationSummary]) -> list[dict]:
+    """The failed applications' problems by kind (:func:`.reasons.reason_kind`), most frequent
+    first: ``{"kind", "count", "first"}``, ``first`` the first such application's problem line
+    (a file of 200 000 one-row applications: one kind, not 200 000 lines). Each distinct
+    reason is split once."""
+    from .reasons import reason_kind, split_reason
+
+    kinds_of: dict = {}
+    counts: dict = {}
+    first: dict = {}
+    for a in index:
+        if a.status == "ok":
+            continue
+        kinds = kinds_of.get(a.reason)
+        if kinds is None:
+            parts = split_reason(a.reason or "") or [""]
+            kinds = kinds_of[a.reason] = tuple(dict.fromkeys(reason_kind(p) for p in parts))
+        for kind in kinds:
+            counts[kind] = counts.get(kind, 0) + 1
+            first.setdefault(kind, f"application {a.id} ({a.source + ', ' if a.source else ''}row {a.first_row}): "
+                                   f"{a.reason}")
+    return [{"kind": k, "count": c, "first": first[k]} for k, c in sorted(counts.items(), key=lambda kc: -kc[1])]
 
 
 def _skipped_ids_line(ids: np.ndarray) -> str | None:

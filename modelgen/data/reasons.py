@@ -45,9 +45,10 @@ def reason_counts(reasons: Iterable[str]) -> list[tuple[str, int]]:
     """(kind, number of applications) pairs, most frequent first (a kind counts once per
     application)."""
     counts: Counter = Counter()
-    for reason in reasons:
+    for reason, n in Counter(reasons).items():       # each distinct reason split once
         parts = split_reason(reason or "") or [""]
-        counts.update({reason_kind(p) for p in parts})
+        for kind in {reason_kind(p) for p in parts}:
+            counts[kind] += n
     return counts.most_common()
 
 

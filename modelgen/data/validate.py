@@ -62,6 +62,12 @@ READER_COLUMNS = ("n_rows", "n_analysed", "trimmed_before", "trimmed_after", "n_
                   "force_offset_applied_n", "reader_notes", "source")
 
 
+#: no rows inserted: one shared read-only empty array, so that an index of 200 000 failed
+#: applications pickles (its cache) and unpickles one array, not 400 000 (21 s to load)
+NO_ROWS = np.zeros(0, dtype=np.int64)
+NO_ROWS.flags.writeable = False
+
+
 @dataclass
 class Preparation:
     """Every decision the reader made about one application (no sample arrays).
@@ -85,8 +91,8 @@ class Preparation:
     force_offset_n: float = float("nan")
     force_offset_applied_n: float = 0.0
     grid: tuple | None = None
-    inserted_at: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    inserted_count: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    inserted_at: np.ndarray = field(default_factory=lambda: NO_ROWS)
+    inserted_count: np.ndarray = field(default_factory=lambda: NO_ROWS)
     flagged: dict = field(default_factory=dict)
     n_nonfinite: int = 0
     n_spikes: int = 0
@@ -101,7 +107,7 @@ class Preparation:
 
     @property
     def n_rows_inserted(self) -> int:
-        return int(self.inserted_count.sum())
+        return int(self.inserted_count.sum()) if self.inserted_count.size else 0
 
     @property
     def n_analysed(self) -> int:
@@ -113,8 +119,7 @@ class Preparation:
         self.status, self.reason = "failed", "; ".join(problems)
         if not np.isfinite(self.rate_hz):
             self.rate_hz = rate
-        self.inserted_at = self.inserted_at[:0]
-        self.inserted_count = self.inserted_count[:0]
+        self.inserted_at = self.inserted_count = NO_ROWS
         self.flagged = {}
         self.resample = None
         self.n_resampled = 0
@@ -588,6 +593,12 @@ def _velocity_sign(prep: Preparation, arrays: dict) -> None:
                           "or rpm is read through a reading profile with its unit (docs/data.md)")
 
 
+def too_short(n: int, time: np.ndarray, absent=()) -> Preparation:
+    """The failed :class:`Preparation` of an application of ``n`` < :data:`MIN_SAMPLES` rows."""
+    return Preparation(n_rows=n, stop=n, absent=tuple(absent)).fail(
+        [f"too short: {n} sample(s), need at least {MIN_SAMPLES}"], _rate(sampling_step(time)))
+
+
 def prepare_application(arrays: dict, first_row, options: ReadOptions | None = None,
                         absent=()) -> Preparation:
     """Decide what of one application is analysed.
@@ -604,7 +615,7 @@ def prepare_application(arrays: dict, first_row, options: ReadOptions | None = N
     n = time.size
     prep = Preparation(n_rows=n, stop=n, absent=tuple(absent))
     if n < MIN_SAMPLES:
-        return prep.fail([f"too short: {n} sample(s), need at least {MIN_SAMPLES}"], _rate(sampling_step(time)))
+        return too_short(n, time, absent)
     phase = _phase(prep, force, opts)
     if isinstance(phase, str):
         return prep.fail([phase], _rate(sampling_step(time)))
