@@ -68,3 +68,20 @@ def test_a_default_invalid_on_the_parameters_alone_keeps_its_own_reason(tmp_path
     with pytest.raises(ModelFileError, match=r"steady state x1_0 is not finite at the default parameters "
                                              r"\(not sliding"):
         modelgen.load_model(tmp_path / "m.toml").evaluator("numpy")
+
+
+@pytest.mark.parametrize("term, match", [
+    ("exp(1000*v_r/v_s)", r"law\.toml.*law\.coefficient.*steady coefficient of friction is not finite"),
+    ("exp(1000*v_r)", r"law\.toml.*similarity\.exponents.*do not leave the law invariant.*the coefficient changes")])
+def test_a_term_beyond_double_precision_is_judged_not_an_overflow_error(tmp_path, monkeypatch, term, match):
+    """exp(1000 v_r/v_s) is e^2000 at the defaults and 10^868 at the similarity check's random
+    points: the derivation ended in "the derivation failed: OverflowError: absolute value too
+    large" (naming the composed file, not the law). Now the check compares in sympy's floats
+    and the value at the defaults counts as not finite: one line naming the law file and key
+    (numpy agrees: exp(2000) overflows to inf)."""
+    monkeypatch.setenv("MODELGEN_CACHE_DIR", str(tmp_path / "cache"))
+    with np.errstate(over="ignore"):
+        assert np.isinf(np.exp(2000.0))
+    with pytest.raises(ModelFileError, match=match) as info:
+        modelgen.load_model(_model(tmp_path, term)).evaluator("numpy")
+    assert "OverflowError" not in str(info.value)

@@ -299,6 +299,8 @@ def _number(expr, values: dict):
         return None
     try:
         return complex(sp.N(value))
+    except OverflowError:                  # beyond double precision (exp(2000)): not finite for the evaluators
+        return complex(float("inf"))
     except (TypeError, ValueError, ZeroDivisionError):
         return complex(float("nan"))
 

@@ -20,6 +20,7 @@ branch) to 1e-9 relative; a declaration that is not an invariance is a one-line
 
 from __future__ import annotations
 
+import math
 import random
 
 import sympy as sp
@@ -52,11 +53,25 @@ def _mismatch(law, mapping: dict, expected_rate_factor: dict, rng: random.Random
                          key=lambda x: x.name)
         for _ in range(3):
             point = {sym: sp.Float(rng.uniform(0.5, 2.0), 30) for sym in symbols}
-            a = complex(sp.N(scaled.xreplace(point), 25))
-            b = complex(sp.N((factor * original).xreplace(point), 25))
-            if abs(a - b) > _TOLERANCE * max(1.0, abs(a), abs(b)):
+            if _differs(sp.N(scaled.xreplace(point), 25), sp.N((factor * original).xreplace(point), 25)):
                 return label
     return None
+
+
+def _differs(a, b) -> bool:
+    """Whether two values of an expression differ beyond :data:`_TOLERANCE`, relative to the
+    larger, compared in sympy's own floats where they are beyond double precision (a term
+    ``exp(1000*v_r/v_s)`` at the check's random points is 10^868: as Python complex numbers
+    the check ended the derivation with "OverflowError: absolute value too large")."""
+    try:
+        x, y = complex(a), complex(b)
+        if not any(math.isinf(v) for v in (x.real, x.imag, y.real, y.imag)):
+            return abs(x - y) > _TOLERANCE * max(1.0, abs(x), abs(y))
+    except OverflowError:
+        pass
+    if not (a.is_finite and b.is_finite):       # infinite in sympy too: as the doubles compared them
+        return complex(a) != complex(b)
+    return bool(sp.Abs(a - b) > _TOLERANCE * sp.Max(1, sp.Abs(a), sp.Abs(b)))
 
 
 def check_similarity(law) -> None:
