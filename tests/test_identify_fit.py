@@ -255,18 +255,23 @@ def test_output_error_refinement_never_worsens_the_simulation(prepared):
     assert refined.diagnostics["rmse_sim_mu"] <= base.diagnostics["rmse_sim_mu"] * (1 + 1e-9)
 
 
-def test_an_output_error_fit_whose_trial_steps_overflow_warns_nothing_and_fails_in_words(capfd, recwarn):
-    """Ostermeyer 10-s stop brakings with a quarter of the default gamma: the output-error
-    simulation from the start diverges (residuals of ~1e154 and beyond); such a point is a
-    rejected step, and a fit left without a finite point is failed with the reason."""
+@pytest.mark.slow
+def test_an_output_error_fit_whose_start_overflows_on_the_coarse_grid_warns_nothing_and_fits(capfd, recwarn):
+    """Ostermeyer 10-s stop brakings with a quarter of the default gamma: on the 0.1-s
+    comparison grid the output-error simulation from the start diverges (residuals of ~1e154
+    and beyond: the explicit RK4 steps are 11-19 of the law's relaxation times there). Such a
+    point is a rejected step, silently; and the start itself is judged on a grid refined for
+    the law (before, applications whose start overflowed were failed, though the start lay
+    within 10 % of the truth): every fit ends with finite values near the truth, no warning.
+    Where no grid helps, the failure keeps its reason (``tests/test_oe_start_grid.py``)."""
     import warnings
 
     from lawdata import law_procedure
     from modelgen.identify.fit import FitOptions
 
     model = modelgen.load_model("hoffmann_ostermeyer")
-    apps, _ = law_procedure("hoffmann_ostermeyer", "stop", n_apps=4, seed=2, duration=10.0, speeds=(3.0, 8.0),
-                            nominal={"gamma": model.law.defaults["gamma"] / 4})
+    apps, truth = law_procedure("hoffmann_ostermeyer", "stop", n_apps=4, seed=2, duration=10.0, speeds=(3.0, 8.0),
+                                nominal={"gamma": model.law.defaults["gamma"] / 4})
     prep = prepare(model.law)
     with warnings.catch_warnings():
         warnings.simplefilter("always")
@@ -274,12 +279,12 @@ def test_an_output_error_fit_whose_trial_steps_overflow_warns_nothing_and_fails_
     assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)], [str(w.message) for w in recwarn]
     captured = capfd.readouterr()
     assert "overflow" not in captured.err and "RuntimeWarning" not in captured.err, captured.err
-    failed = [f for f in fits if f.status == "failed"]
-    assert failed, [f.status for f in fits]
-    for f in failed:
-        assert "overflow" in f.reason or "diverged" in f.reason or "not finite" in f.reason, f.reason
-    for f in fits:   # never a finite-looking verdict on non-finite numbers
+    for i, f in enumerate(fits):   # never a finite-looking verdict on non-finite numbers
+        assert f.status in ("ok", "non-identifiable"), f.reason
         assert f.status != "ok" or all(np.isfinite(v) for v in f.params.values())
+        for name in ("alpha", "beta", "gamma"):
+            if np.isfinite(f.params[name]):
+                assert f.params[name] == pytest.approx(truth[name][i], rel=0.05), (i, name)
 
 
 def test_the_damped_step_rejects_a_trial_whose_cost_overflows():
