@@ -29,6 +29,10 @@ reference the model runs at); and the same error lines against the *truth as mea
 each application's mean patch level of the model-error process folded into its law (the
 Ostermeyer steady coefficient is proportional to gamma, so a constant factor ``1 + m`` on
 the coefficient is the law with ``gamma (1 + m)``; without the process it is the truth).
+The truth as measured is the one P(stable) is judged by: the brake sees the friction of each
+application as it is, patch level included, and no fit can tell that level from gamma; the
+generator's law without it is not the friction of any application (per seed both are printed,
+the truth as measured in bold; the per-group sums against both).
 
 ``--oracle``: the pooling is repeated on the same fits with the *generator's* population
 taken as known (its log-normal scatter of the parameters; in coefficient space its mean
@@ -191,16 +195,20 @@ def _group_of(rec) -> str:
     return f"{rec.status}, borrowing" if rec.borrowed else f"{rec.status}, not used"
 
 
-def _groups(records: list, p: np.ndarray, stable: np.ndarray, used: np.ndarray, power: np.ndarray) -> dict:
+def _groups(records: list, p: np.ndarray, stable: np.ndarray, used: np.ndarray, power: np.ndarray,
+            measured: np.ndarray | None = None) -> dict:
     """Per group of applications (identified; non-identifiable and inadmissible ones that
-    borrow): count, sum of p_i - 1[stable_i], sum of p_i (1 - p_i) and the set powers."""
+    borrow): count, sum of p_i - 1[stable_i] (against the generator's truth, ``err``, and
+    the truth as measured, ``err_measured``), sum of p_i (1 - p_i) and the set powers."""
+    measured = stable if measured is None else measured
     out = {}
     for i, rec in enumerate(records):
-        g = out.setdefault(_group_of(rec), {"n": 0, "err": 0.0, "var": 0.0, "power": []})
+        g = out.setdefault(_group_of(rec), {"n": 0, "err": 0.0, "err_measured": 0.0, "var": 0.0, "power": []})
         g["power"].append(float(power[i]))
         if used[i] and np.isfinite(p[i]):
             g["n"] += 1
             g["err"] += float(p[i] - stable[i])
+            g["err_measured"] += float(p[i] - measured[i])
             g["var"] += float(p[i] * (1.0 - p[i]))
     return out
 
@@ -212,17 +220,17 @@ def _print_groups(rows: list) -> None:
     total = {}
     for r in rows:
         for name, g in r.get("groups", {}).items():
-            t = total.setdefault(name, {"n": 0, "err": 0.0, "var": 0.0, "power": []})
-            t["n"] += g["n"]
-            t["err"] += g["err"]
-            t["var"] += g["var"]
-            t["power"] += g["power"]
+            t = total.setdefault(name, {"n": 0, "err": 0.0, "err_measured": 0.0, "var": 0.0, "power": []})
+            for key in ("n", "err", "err_measured", "var", "power"):
+                t[key] += g.get(key, g["err"] if key == "err_measured" else 0)
     if not total:
         return
-    print("by group (over the seeds): " + "; ".join(
-        f"{name}: {t['n']} used, sum (p - truth) {t['err']:+.2f}, sum p (1 - p) {t['var']:.2f}, z "
-        f"{t['err'] / np.sqrt(max(t['var'], 1e-12)):+.2f}, median set power {np.median(t['power']):.0f}"
-        for name, t in sorted(total.items())))
+    print("by group (over the seeds; sum (p - truth) against the truth as measured, the generator's in brackets): "
+          + "; ".join(
+              f"{name}: {t['n']} used, sum (p - truth) {t['err_measured']:+.2f} ({t['err']:+.2f}), sum p (1 - p) "
+              f"{t['var']:.2f}, z {t['err_measured'] / np.sqrt(max(t['var'], 1e-12)):+.2f} "
+              f"({t['err'] / np.sqrt(max(t['var'], 1e-12)):+.2f}), median set power {np.median(t['power']):.0f}"
+              for name, t in sorted(total.items())))
 
 
 def _max_re(ms, theta: np.ndarray, scale: np.ndarray) -> np.ndarray:
@@ -405,7 +413,8 @@ def one_seed(seed: int, folder: Path, procedure: Path, n_apps: int, model_error:
     extra = _oracle(ms, kept.records, truth["metadata"], seed, stable) if oracle else {}
     extra["by_distance"] = _by_distance(p_i, np.asarray(truth["set_power"], dtype=np.float64), used)
     extra["truth_measured"] = float(measured.mean())
-    extra["groups"] = _groups(ms.records, p_i, stable, used, np.asarray(truth["set_power"], dtype=np.float64))
+    extra["groups"] = _groups(ms.records, p_i, stable, used, np.asarray(truth["set_power"], dtype=np.float64),
+                              measured)
     if diagnose:
         tp = np.column_stack([params[k] for k in ms.parameter_names])
         extra.update(_diagnose(ms, kept.records, truth["metadata"], tp, true_re, np.where(used, p_i, np.nan), seed))
@@ -481,7 +490,8 @@ def main() -> int:
         procedure = _procedure_file(folder, args.ramp_start, args.sensor_drift == "on")
         print(f"drags, {args.applications} applications, ramp-in from {args.ramp_start:g} of the set force, "
               f"model-error process {args.model_error}, sensor drifts {args.sensor_drift}, strategy {args.strategy}")
-        print("| seed | non-id | used | truth | dropped (former) | nominal, all | **P(stable) = mean P(stable|data)** "
+        print("| seed | non-id | used | truth: generator / **as measured** | dropped (former) | nominal, all "
+              "| **P(stable) = mean P(stable|data)** "
               "| its sd (own / population) | 95 % interval | error from identified / borrowing (flipped) "
               "| borrowing: truth / mean P | study s |" + (" generator's population: P (sd) |" if args.oracle else ""))
         print("|---|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if args.oracle else ""))
@@ -489,7 +499,8 @@ def main() -> int:
             r = one_seed(seed, folder, procedure, args.applications, args.model_error == "on", args.oracle,
                          args.strategy, args.diagnose)
             rows.append(r)
-            print(f"| {seed} | {r['non_id']} of {r['n']} | {r['used']} | {r['truth']:.3f} | {r['dropped']:.3f} | "
+            print(f"| {seed} | {r['non_id']} of {r['n']} | {r['used']} | {r['truth']:.3f} / "
+                  f"**{r.get('truth_measured', float('nan')):.3f}** | {r['dropped']:.3f} | "
                   f"{r['nominal']:.3f} | **{r['expected']:.3f}** | {r['sd']:.3f} ({r['sd_within']:.3f} / "
                   f"{r['sd_population']:.3f}) | {r['lo']:.3f}–{r['hi']:.3f} | {r['err_id']:+.3f} ({r['flips_id']}) / "
                   f"{r['err_b']:+.3f} ({r['flips_b']}) | {r['truth_b']:.3f} / {r['expected_b']:.3f} | "
@@ -578,10 +589,11 @@ def _print_as_measured(rows: list) -> None:
     e = np.array([r["expected"] for r in rows]) - t
     z = e / np.array([r["sd"] for r in rows])
     inside = sum(r["lo"] <= r["truth_measured"] <= r["hi"] for r in rows)
-    print(f"against the truth as measured (mean patch level in each application's law): error mean {e.mean():+.4f}, "
-          f"mean |error| {np.abs(e).mean():.4f}, largest |error| {np.abs(e).max():.4f}, seeds within 0.02: "
-          f"{int(np.sum(np.abs(e) <= 0.02))} of {e.size}, RMS z {np.sqrt(np.mean(z ** 2)):.2f}, inside the 95 % "
-          f"interval {inside} of {len(rows)}")
+    print(f"**P(stable) against the truth as measured** (each application's mean patch level in its law: the "
+          f"friction the brake sees, the truth P(stable) is judged by; without the process the generator's): error "
+          f"mean {e.mean():+.4f}, mean |error| {np.abs(e).mean():.4f}, largest |error| {np.abs(e).max():.4f}, seeds "
+          f"within 0.02: **{int(np.sum(np.abs(e) <= 0.02))} of {e.size}**, RMS z {np.sqrt(np.mean(z ** 2)):.2f}, "
+          f"inside the 95 % interval {inside} of {len(rows)}")
 
 
 def _print_oracle(rows: list, truth: np.ndarray) -> None:
