@@ -352,7 +352,8 @@ def test_an_application_that_determines_nothing_borrows_the_population_instead_o
     records, y, se = _toy_records(np.random.default_rng(11))
     entry = pool_records(records, ("a",))
     assert entry["available"] and entry["n_left_out"] == 0 and entry["n_borrowing"] == 2
-    # independent: the normal-normal empirical Bayes marginal likelihood maximised by brute force
+    # independent: the normal-normal empirical Bayes restricted likelihood (REML of the
+    # random-effects meta-analysis: the marginal one plus -1/2 log sum w) maximised by brute force
     keep = np.isfinite(y) & np.array([r.status == "ok" for r in records])
     yk = y[keep]
     sk2 = se[keep] ** 2 + (ACCURACY_FLOOR * np.median(np.exp(yk))) ** 2 / np.exp(2 * yk)   # floor, delta method
@@ -360,7 +361,7 @@ def test_an_application_that_determines_nothing_borrows_the_population_instead_o
     def profile(t2):
         w = 1.0 / (t2 + sk2)
         m = np.sum(w * yk) / np.sum(w)
-        return m, -0.5 * np.sum(np.log(t2 + sk2) + w * (yk - m) ** 2)
+        return m, -0.5 * np.sum(np.log(t2 + sk2) + w * (yk - m) ** 2) - 0.5 * np.log(np.sum(w))
     ll = np.array([profile(t)[1] for t in grid_t])
     t2 = grid_t[np.argmax(ll)]
     m = profile(t2)[0]
@@ -410,7 +411,7 @@ def test_a_population_at_a_singular_covariance_converges_to_the_maximum_likeliho
     from scipy.optimize import minimize
 
     y, C = _crawling_procedure()
-    pop = fit_population(y, C, log=[False] * 4)
+    pop = fit_population(y, C, log=[False] * 4, reml=False)
     assert pop.converged and "maximised directly" in pop.method and "rank 2 of 4" in pop.method
     np.testing.assert_allclose(pop.log_likelihood, _marginal_ll_by_hand(y, C, pop.mean, pop.cov), atol=1e-9)
     # independent: the marginal likelihood written out per application, maximised by BFGS with
@@ -464,23 +465,26 @@ def _inadmissible_procedure(seed=21, n=40):
 
 
 def _eb_by_hand(y, var, obs):
-    """Normal-normal empirical Bayes written out: the marginal likelihood of the estimates
-    ``y`` (n, 2) with variances ``var`` (n, 2) on the observed components ``obs`` (n, 2),
-    y_i ~ N(P_i m, P_i S P_iᵀ + diag(var_i)), maximised over m and the Cholesky factor of S."""
+    """Normal-normal empirical Bayes written out: the restricted (REML) likelihood of the
+    estimates ``y`` (n, 2) with variances ``var`` (n, 2) on the observed components ``obs``
+    (n, 2), y_i ~ N(P_i m, P_i S P_iᵀ + diag(var_i)), maximised over m and the Cholesky
+    factor of S (the maximum over m is the generalised least-squares mean)."""
     from scipy.optimize import minimize
 
     def unpack(t):
         L = np.array([[t[2], 0.0], [t[3], t[4]]])
         return t[:2], L @ L.T
 
-    def nll(t):
+    def nll(t):      # restricted (REML): the marginal one plus 1/2 log det sum_i P_i' M_i^-1 P_i
         m, S = unpack(t)
         total = 0.0
+        H = np.zeros((2, 2))
         for yi, vi, oi in zip(y, var, obs):
             M = S[np.ix_(oi, oi)] + np.diag(vi[oi])
             r = yi[oi] - m[oi]
             total += 0.5 * (np.linalg.slogdet(M)[1] + r @ np.linalg.solve(M, r))
-        return total
+            H[np.ix_(oi, oi)] += np.linalg.inv(M)
+        return total + 0.5 * np.linalg.slogdet(H)[1]
 
     t0 = np.array([*np.nanmean(np.where(obs, y, np.nan), axis=0), 0.2, 0.0, 0.3])
     best = minimize(nll, t0, method="BFGS", options={"gtol": 1e-9})

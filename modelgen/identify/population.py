@@ -147,26 +147,64 @@ def _information(y, Cz, obs):
 
 
 def _posterior(A, b, mean, cov):
-    """Posterior means (n, p) and covariances (n, p, p) under the prior N(mean, cov)."""
-    prec = np.linalg.inv(cov)
-    L = A + prec[None]
-    V = np.linalg.inv(L)
+    """Posterior means (n, p) and covariances (n, p, p) under the prior N(mean, cov).
+
+    Written without the prior's inverse, ``V = (I + S A)⁻¹ S`` and ``mu = (I + S A)⁻¹ (m +
+    S b)`` (the same as ``(S⁻¹ + A)⁻¹`` and ``V (S⁻¹ m + b)`` where S is invertible): a
+    population covariance that is singular, or nearly (some combination of the parameters
+    not varying between applications; its variance floor is 1e-10 of the component's), is an
+    ordinary prior: the posterior stays at the population along the directions it does not
+    vary in, instead of inverting a matrix of condition number up to 1e10. ``I + S A`` is
+    invertible for any positive semi-definite S and A (its eigenvalues are those of
+    ``I + S^½ A S^½``)."""
+    n, p = b.shape
+    G = np.eye(p)[None] + np.einsum("ij,kjl->kil", cov, A)          # I + S A_i
+    V = np.linalg.solve(G, np.broadcast_to(cov, (n, p, p)))
     V = 0.5 * (V + V.transpose(0, 2, 1))
-    mu = np.einsum("kij,kj->ki", V, b + (prec @ mean)[None])
+    mu = np.linalg.solve(G, (mean[None] + b @ cov.T)[:, :, None])[:, :, 0]
     return mu, V
 
 
-class _EMStep:
-    """One EM update of (mean, cov) for fixed information matrices ``A`` and vectors ``b``."""
+def _weights(A, cov):
+    """``W_i = P_iᵀ (P_i S P_iᵀ + C_i)⁻¹ P_i`` (n, p, p) from the information ``A_i``:
+    ``A_i (I + S A_i)⁻¹`` (the precision of application i's estimate about the population
+    mean; the generalised least-squares weight of the mean)."""
+    p = cov.shape[0]
+    G = np.eye(p)[None] + np.einsum("kij,jl->kil", A, cov)          # I + A_i S
+    W = np.linalg.solve(G, A)                                        # (I + A S)⁻¹ A = A (I + S A)⁻¹
+    return 0.5 * (W + W.transpose(0, 2, 1))
 
-    def __init__(self, A, b, floor):
-        self.A, self.b, self.floor = A, b, floor
+
+class _EMStep:
+    """One EM update of (mean, cov) for fixed information matrices ``A`` and vectors ``b``:
+    restricted maximum likelihood (REML, the default) or maximum likelihood (``reml``
+    False).
+
+    REML integrates the population mean out under a flat prior (Harville 1977; Laird, Lange
+    & Stram 1987), so the covariance is not shrunk by the mean's own uncertainty: the mean
+    is the generalised least-squares one, ``m = (Σ W_i)⁻¹ Σ (I + A_i S)⁻¹ b_i``, with
+    covariance ``V_m = (Σ W_i)⁻¹`` (:func:`_weights`), and the covariance update
+    ``S = (1/n) Σ [(mu_i − m)(mu_i − m)ᵀ + V_i + V_i A_i V_m A_i V_i]`` — the last term the
+    mean's uncertainty in each application's deviation from it (ML leaves it out, its S is
+    biased low by about ``1/n`` of the estimates' spread)."""
+
+    def __init__(self, A, b, floor, reml: bool = True):
+        self.A, self.b, self.floor, self.reml = A, b, floor, reml
 
     def __call__(self, mean, cov):
+        n, p = self.b.shape
+        if self.reml:
+            W = _weights(self.A, cov)
+            Vm = np.linalg.inv(W.sum(axis=0))
+            G = np.eye(p)[None] + np.einsum("kij,jl->kil", self.A, cov)
+            mean = Vm @ np.linalg.solve(G, self.b[:, :, None])[:, :, 0].sum(axis=0)
         mu, V = _posterior(self.A, self.b, mean, cov)
-        new_mean = mu.mean(axis=0)
+        new_mean = mean if self.reml else mu.mean(axis=0)
         r = mu - new_mean[None]
-        new_cov = (V.sum(axis=0) + r.T @ r) / mu.shape[0]
+        new_cov = (V.sum(axis=0) + r.T @ r) / n
+        if self.reml:
+            VA = np.einsum("kij,kjl->kil", V, self.A)
+            new_cov = new_cov + np.einsum("kij,jl,kml->im", VA, Vm, VA) / n
         return new_mean, 0.5 * (new_cov + new_cov.T) + np.diag(self.floor)
 
 
@@ -182,18 +220,41 @@ def _by_pattern(y, Cz, obs, mean, cov):
         yield idx, cov[np.ix_(idx, idx)][None] + Cz[np.ix_(rows, idx, idx)], y[np.ix_(rows, idx)] - mean[idx][None]
 
 
-def _marginal_log_likelihood(y, Cz, obs, mean, cov) -> float:
+def _restricted(y, Cz, obs, cov):
+    """REML's term: ``log det H`` of ``H = Σ_i W_i`` (the information on the population mean,
+    ``W_i = P_iᵀ M_i⁻¹ P_i`` with ``M_i = P_i S P_iᵀ + C_i``) and its gradient's part
+    ``Σ_i W_i H⁻¹ W_i`` (p, p): ``d log det H = −tr(Σ_i W_i H⁻¹ W_i dS)``."""
+    p = cov.shape[0]
+    blocks = []
+    H = np.zeros((p, p))
+    for idx, M, _ in _by_pattern(y, Cz, obs, np.zeros(p), cov):
+        Mi = np.linalg.inv(M)
+        blocks.append((idx, Mi))
+        H[np.ix_(idx, idx)] += Mi.sum(axis=0)
+    Hi = np.linalg.inv(H)
+    D = np.zeros((p, p))
+    for idx, Mi in blocks:
+        D[np.ix_(idx, idx)] += np.einsum("kij,jl,klm->im", Mi, Hi[np.ix_(idx, idx)], Mi)
+    return float(np.linalg.slogdet(H)[1]), D
+
+
+def _marginal_log_likelihood(y, Cz, obs, mean, cov, reml: bool = False) -> float:
+    """The marginal log-likelihood of the estimates at (mean, cov); ``reml``: the restricted
+    one, ``− ½ log det Σ_i W_i`` added (:func:`_restricted`; its maximum over the mean is the
+    REML criterion at cov)."""
     total = 0.0
     for idx, M, r in _by_pattern(y, Cz, obs, mean, cov):
         sign, logdet = np.linalg.slogdet(M)
         quad = np.einsum("ki,ki->k", r, np.linalg.solve(M, r[:, :, None])[:, :, 0])
         total += float(np.sum(-0.5 * (logdet + quad + idx.size * np.log(2 * np.pi))))
+    if reml:
+        total -= 0.5 * _restricted(y, Cz, obs, cov)[0]
     return total
 
 
-def _marginal_gradient(y, Cz, obs, mean, cov):
-    """The marginal log-likelihood, its gradient in ``mean`` (p,) and in ``cov`` (p, p)
-    (symmetric: d ll = g_m . dm + tr(G dS))."""
+def _marginal_gradient(y, Cz, obs, mean, cov, reml: bool = False):
+    """The marginal (``reml``: restricted) log-likelihood, its gradient in ``mean`` (p,) and
+    in ``cov`` (p, p) (symmetric: d ll = g_m . dm + tr(G dS))."""
     p = mean.size
     gm, G, total = np.zeros(p), np.zeros((p, p)), 0.0
     for idx, M, r in _by_pattern(y, Cz, obs, mean, cov):
@@ -203,14 +264,28 @@ def _marginal_gradient(y, Cz, obs, mean, cov):
                                       + idx.size * np.log(2 * np.pi))))
         gm[idx] += a.sum(axis=0)
         G[np.ix_(idx, idx)] += 0.5 * (np.einsum("ki,kj->ij", a, a) - Mi.sum(axis=0))
+    if reml:
+        logdet, D = _restricted(y, Cz, obs, cov)
+        total -= 0.5 * logdet
+        G += 0.5 * D
     return total, gm, G
+
+
+#: smallest eigenvalue of the population's correlation matrix below which it counts as
+#: singular (the EM's stopping rule is then checked by the direct maximisation, :func:`_polish`)
+_SINGULAR = 1e-4
+
+
+def _near_singular(cov: np.ndarray) -> bool:
+    sd = np.sqrt(np.diag(cov))
+    return bool(np.linalg.eigvalsh(cov / np.outer(sd, sd))[0] < _SINGULAR)
 
 
 #: gradient (per standardised parameter) below which the direct maximisation has converged
 _POLISH_GTOL = 1e-6
 
 
-def _polish(y, Cz, obs, mean, cov, floor):
+def _polish(y, Cz, obs, mean, cov, floor, reml: bool = True):
     """Where the EM stops unconverged — it crawls (sublinearly) when the maximum lies where
     the population covariance is singular, some combination of the parameters not varying
     between applications — the marginal likelihood maximised directly from the EM's point:
@@ -231,10 +306,10 @@ def _polish(y, Cz, obs, mean, cov, floor):
 
     def objective(t):
         m, S, L = unpack(t)
-        ll, gm, G = _marginal_gradient(y, Cz, obs, m, S + np.diag(floor))
+        ll, gm, G = _marginal_gradient(y, Cz, obs, m, S + np.diag(floor), reml)
         return -ll, -np.concatenate([gm * sd, (2 * D @ G @ D @ L)[tri]])
 
-    start = _marginal_log_likelihood(y, Cz, obs, mean, cov)
+    start = _marginal_log_likelihood(y, Cz, obs, mean, cov, reml)
     try:
         L0 = np.linalg.cholesky(cov / np.outer(sd, sd))
         res = minimize(objective, np.concatenate([mean / sd, L0[tri]]), jac=True, method="BFGS",
@@ -243,7 +318,7 @@ def _polish(y, Cz, obs, mean, cov, floor):
         return mean, cov, False, "its direct maximisation failed"
     m, S, _ = unpack(res.x)
     S = 0.5 * (S + S.T) + np.diag(floor)
-    ll = _marginal_log_likelihood(y, Cz, obs, m, S)
+    ll = _marginal_log_likelihood(y, Cz, obs, m, S, reml)
     if not (np.isfinite(ll) and ll >= start):
         return mean, cov, False, "its direct maximisation did not improve on it"
     ok = bool(np.max(np.abs(res.jac)) < _POLISH_GTOL * 10)
@@ -255,14 +330,17 @@ def _polish(y, Cz, obs, mean, cov, floor):
 
 
 def fit_population(estimates, covariances, names=None, log=None, max_iter: int = 2000,
-                   tol: float = 1e-7, start: tuple | None = None) -> Population:
+                   tol: float = 1e-7, start: tuple | None = None, reml: bool = True) -> Population:
     """Population mean and covariance (transformed space) by EM on the random-effects model.
 
     ``estimates`` (n, p): NaN where an application does not determine a component;
     ``covariances`` (n, p, p) of the estimates (natural units; NaN rows/columns where not
     determined); ``log`` (p,) bool: components modelled in logarithms (default: those
     positive in every application that estimates them). ``start``: (mean, cov) to start
-    the EM from (a fit of similar data, e.g. the full set for a resample). Raises ValueError
+    the EM from (a fit of similar data, e.g. the full set for a resample). ``reml``:
+    restricted maximum likelihood (the default; the covariance not biased low by the mean's
+    own uncertainty, :class:`_EMStep`), else maximum likelihood; ``log_likelihood`` is
+    then the restricted one. Raises ValueError
     when fewer than two applications determine some component.
     """
     x = np.atleast_2d(np.asarray(estimates, dtype=np.float64))
@@ -287,9 +365,9 @@ def fit_population(estimates, covariances, names=None, log=None, max_iter: int =
     floor = _VARIANCE_FLOOR * np.maximum(scale, np.maximum(mean ** 2, 1.0) * 1e-6)
     if start is not None:
         mean, cov = np.array(start[0], dtype=np.float64), np.array(start[1], dtype=np.float64)
-    step = _EMStep(A, b, floor)
+    step = _EMStep(A, b, floor, reml)
     converged, it = False, 0
-    loglik = _marginal_log_likelihood(y, Cz, obs, mean, cov)
+    loglik = _marginal_log_likelihood(y, Cz, obs, mean, cov, reml)
     while it < max_iter:
         # SQUAREM (Varadhan & Roland 2008): two EM steps, an extrapolation along them, one
         # more EM step from there; kept only where the marginal likelihood does not fall
@@ -309,10 +387,10 @@ def fit_population(estimates, covariances, names=None, log=None, max_iter: int =
                 if np.all(np.linalg.eigvalsh(ce) > 0):
                     me, ce = step(me, ce)
                     it += 1
-                    ll_e = _marginal_log_likelihood(y, Cz, obs, me, ce)
-                    ll_2 = _marginal_log_likelihood(y, Cz, obs, m2, c2)
+                    ll_e = _marginal_log_likelihood(y, Cz, obs, me, ce, reml)
+                    ll_2 = _marginal_log_likelihood(y, Cz, obs, m2, c2, reml)
                     best_m, best_c, best_ll = (me, ce, ll_e) if ll_e >= ll_2 else (m2, c2, ll_2)
-        new_loglik = best_ll if best_ll is not None else _marginal_log_likelihood(y, Cz, obs, best_m, best_c)
+        new_loglik = best_ll if best_ll is not None else _marginal_log_likelihood(y, Cz, obs, best_m, best_c, reml)
         sd = np.sqrt(np.diag(best_c))
         change = max(np.max(np.abs(best_m - mean) / sd), np.max(np.abs(best_c - cov) / np.outer(sd, sd)))
         mean, cov = best_m, best_c
@@ -321,11 +399,13 @@ def fit_population(estimates, covariances, names=None, log=None, max_iter: int =
             break
         loglik = new_loglik
     method = "EM"
-    if not converged:
-        mean, cov, converged, method = _polish(y, Cz, obs, mean, cov, floor)
+    if not converged or _near_singular(cov):
+        # the EM crawls towards a singular covariance: its steps (and its likelihood's) become
+        # small before it is there, so its stopping rule is no proof of the maximum there
+        mean, cov, converged, method = _polish(y, Cz, obs, mean, cov, floor, reml)
     complete = int(np.sum(np.all(obs, axis=1)))
     return Population(names, log, mean, cov, int(np.sum(obs.any(axis=1))), complete, it, converged,
-                      _marginal_log_likelihood(y, Cz, obs, mean, cov), method)
+                      _marginal_log_likelihood(y, Cz, obs, mean, cov, reml), method)
 
 
 def posteriors(population: Population, estimates, covariances, borrow_all=False) -> Posteriors:
