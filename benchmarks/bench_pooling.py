@@ -60,7 +60,7 @@ Usage (from the repository root)::
 
     python benchmarks/bench_pooling.py [--seeds 0-9] [--applications 120] [--ramp-start 0.6]
         [--model-error on|off] [--oracle] [--strategy auto|output-error] [--diagnose]
-        [--sensor-drift on|off] [--fit-calibration N]
+        [--sensor-drift on|off] [--fit-calibration N] [--dump DIR]
 
 The tables in docs/identification.md: ``--seeds 0-9`` (development: the accuracy floor of
 ``modelgen.uq.pooled`` was chosen on them) and ``--seeds 100-109`` (held out).
@@ -373,7 +373,7 @@ class _KeepRecords:
 
 
 def one_seed(seed: int, folder: Path, procedure: Path, n_apps: int, model_error: bool, oracle: bool = False,
-             strategy: str = "auto", diagnose: bool = False) -> dict:
+             strategy: str = "auto", diagnose: bool = False, dump: str | None = None) -> dict:
     from modelgen.data import synthesize
     from modelgen.data.synth import read_truth
     from modelgen.uq.study import StudyOptions, _model_units, run_study
@@ -415,6 +415,11 @@ def one_seed(seed: int, folder: Path, procedure: Path, n_apps: int, model_error:
     extra["truth_measured"] = float(measured.mean())
     extra["groups"] = _groups(ms.records, p_i, stable, used, np.asarray(truth["set_power"], dtype=np.float64),
                               measured)
+    if dump is not None:
+        np.savez(Path(dump) / f"seed_{seed}.npz", p=np.where(used, p_i, np.nan), stable=stable, measured=measured,
+                 group=np.array([_group_of(r) for r in ms.records]), power=np.asarray(truth["set_power"], float),
+                 sd=ps["sd"], sd_within=ps.get("sd_within", np.nan), sd_population=ps.get("sd_population", np.nan),
+                 expected=ps["expected"])
     if diagnose:
         tp = np.column_stack([params[k] for k in ms.parameter_names])
         extra.update(_diagnose(ms, kept.records, truth["metadata"], tp, true_re, np.where(used, p_i, np.nan), seed))
@@ -476,6 +481,8 @@ def main() -> int:
                         help="the COF and temperature sensors' drifts (the generator's defaults: on)")
     parser.add_argument("--diagnose", action="store_true",
                         help="per-application sharpness and error decomposition of max Re (module doc)")
+    parser.add_argument("--dump", metavar="DIR", help="write per seed the applications' P(stable | data), group and "
+                        "truths (seed_<seed>.npz) into DIR")
     parser.add_argument("--fit-calibration", type=int, default=0, metavar="N",
                         help="instead: calibrate the per-application standard errors of --strategy on N drags "
                              "per seed (auto: equation error), sensor drifts off and on")
@@ -497,7 +504,7 @@ def main() -> int:
         print("|---|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if args.oracle else ""))
         for seed in _seeds(args.seeds):
             r = one_seed(seed, folder, procedure, args.applications, args.model_error == "on", args.oracle,
-                         args.strategy, args.diagnose)
+                         args.strategy, args.diagnose, args.dump)
             rows.append(r)
             print(f"| {seed} | {r['non_id']} of {r['n']} | {r['used']} | {r['truth']:.3f} / "
                   f"**{r.get('truth_measured', float('nan')):.3f}** | {r['dropped']:.3f} | "

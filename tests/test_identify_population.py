@@ -593,3 +593,44 @@ def test_a_non_identifiable_applications_estimates_outside_the_bounds_do_not_ent
     _, _, _, mu, _ = _first_without_b_by_hand(y, se)
     np.testing.assert_allclose(np.log([rec.params["a"], rec.params["b"]]), mu, atol=2e-3)
     assert rec.params["b"] < 5.0
+
+
+def test_the_borrowing_applications_selection_widens_the_share_sd(monkeypatch):
+    # before: the sd of P(stable) counted every application's outcome as independent given
+    # the population, the borrowing ones too, which their own data selected alike (with the
+    # model-error process on both groups' P(stable | data) sat 2.4-2.5 of that sd above the
+    # truth as measured); now their outcomes are fully correlated within each group
+    from types import SimpleNamespace
+
+    from modelgen.identify.population import share_given_data
+    from modelgen.uq import checks
+    from modelgen.uq.pooled import selection_variance, stability_probabilities
+
+    records, y, se = _inadmissible_procedure()
+    for i in (1, 2, 3):
+        records[i].status, records[i].params = "inadmissible", {"a": records[i].params["a"], "b": -41.0}
+    pool_records(records, ("a", "b"), bounds={"a": (0.0, np.inf), "b": (0.0, np.inf)})
+
+    class Evaluator:
+        @staticmethod
+        def max_real(params):
+            return np.asarray(params["b"], dtype=np.float64) - 3.2
+
+    n = len(records)
+    ms = SimpleNamespace(records=records, nominal=np.array([r.params["b"] - 3.2 for r in records]), prepared=None,
+                         parameter_names=("a", "b"), summary={}, evaluator=Evaluator(), model="m")
+    monkeypatch.setattr(checks, "_unit_factors", lambda ms, s: np.ones((n, 2)))
+    entry, columns = stability_probabilities(ms, np.ones(n), (3,), 4000)
+    ps = entry["p_stable"]
+    p = columns["p_stable_given_data"]
+    s4 = np.sqrt(p[:4] * (1 - p[:4]))
+    assert np.all((p[:4] > 0.02) & (p[:4] < 0.98))
+    # by hand: the four inadmissible ones' sigmas summed before squaring, the others not
+    np.testing.assert_allclose(ps["sd_selection"] * n, np.sqrt(s4.sum() ** 2 - np.sum(s4 ** 2)), rtol=1e-12)
+    np.testing.assert_allclose(ps["sd"] ** 2, ps["sd_within"] ** 2 + ps["sd_population"] ** 2 + ps["sd_selection"] ** 2,
+                               rtol=1e-9)
+    np.testing.assert_allclose(ps["hi"] - ps["lo"], 2 * 1.96 * ps["sd"], rtol=1e-12)
+    assert ps["sd"] > share_given_data(np.array([p]).T)["sd"]
+    # no borrowing application, nothing added; one alone, nothing either
+    assert selection_variance(p, np.array([""] * n, dtype=object)) == 0.0
+    assert selection_variance(p, np.array(["inadmissible"] + [""] * (n - 1), dtype=object)) == 0.0

@@ -700,6 +700,39 @@ def misfit_note(adequacy: dict | None) -> str:
             "misfit that varies within an application does to them")
 
 
+def selection_variance(p: np.ndarray, groups: np.ndarray) -> float:
+    """The variance (times n², n = ``p.size``) that the borrowing applications' selection
+    adds to the share of stable applications: within each group of borrowing applications
+    (``groups`` (n,): a label per application, "" for one that borrows nothing) their
+    outcomes counted as fully correlated, ``Σ_g [(Σ_{i∈g} σ_i)² − Σ_{i∈g} σ_i²]`` with
+    ``σ_i = √(p_i (1 − p_i))`` — the variance of the group's count of stable applications
+    when one common error moves all of them, beyond the independent outcomes'.
+
+    Why: an application borrows because its own data left a parameter undetermined
+    (non-identifiable) or outside the law's region (inadmissible); it is selected by its
+    data, not a random draw of the population its borrowed parameters come from, and what
+    selects it selects the others of its group alike. The exchangeable population cannot
+    say in which direction (measured on benchmarks/bench_pooling.py with the model-error
+    process on: both groups more stable in P(stable | data) than in the truth as measured,
+    z +2.4 and +2.5 over 4 seeds of 120 applications, while the identified applications
+    are calibrated, z +0.1); their correlation is taken as 1, the bound (not chosen on
+    seeds), since none of it can be estimated from the data."""
+    p = np.asarray(p, dtype=np.float64)
+    sigma = np.sqrt(np.clip(p * (1.0 - p), 0.0, None))
+    total = 0.0
+    for g in set(np.asarray(groups, dtype=object).tolist()) - {""}:
+        m = (np.asarray(groups, dtype=object) == g) & np.isfinite(sigma)
+        total += float(np.sum(sigma[m]) ** 2 - np.sum(sigma[m] ** 2))
+    return total
+
+
+def _borrowing_groups(records: list) -> np.ndarray:
+    """(n,) object: the group of every borrowing application (its status: non-identifiable,
+    inadmissible), "" for one that borrows nothing."""
+    return np.array([r.status if r.borrowed and r.status in ("non-identifiable", "inadmissible") else ""
+                     for r in records], dtype=object)
+
+
 def stability_probabilities(ms, s: np.ndarray, seed, n_draws: int) -> tuple[dict, dict]:
     """``P(stable | data)`` per application from seeded draws of its posterior under every
     population replicate (the posterior predictive: the population's own uncertainty
@@ -744,15 +777,20 @@ def stability_probabilities(ms, s: np.ndarray, seed, n_draws: int) -> tuple[dict
         verdict[usable] = share["p"]
     borrowed = np.array([bool(r.borrowed) for r in ms.records])
     nan = float("nan")
+    selection = (np.sqrt(selection_variance(share["p"], _borrowing_groups(ms.records)[usable])) / usable.sum()
+                 if share else nan)
+    sd = float(np.sqrt(share["sd"] ** 2 + selection ** 2)) if share else nan
     entry = {"p_stable": {
         "expected": share["expected"] if share else nan,
         # sd of the realised share of stable applications given every application's data:
-        # each application's own uncertainty and the population's (module doc)
-        "sd": share["sd"] if share else nan,
+        # each application's own uncertainty, the population's, and the borrowing
+        # applications' common selection (module doc, selection_variance)
+        "sd": sd,
         "sd_within": share["sd_within"] if share else nan,
         "sd_population": share["sd_population"] if share else nan,
-        "lo": max(0.0, share["expected"] - 1.96 * share["sd"]) if share else nan,
-        "hi": min(1.0, share["expected"] + 1.96 * share["sd"]) if share else nan,
+        "sd_selection": selection,
+        "lo": max(0.0, share["expected"] - 1.96 * sd) if share else nan,
+        "hi": min(1.0, share["expected"] + 1.96 * sd) if share else nan,
         "level": 0.95,
         "nominal": float(np.mean(ms.nominal[usable] < 0)) if usable.any() else nan,
         "borrowing_expected": float(np.nanmean(verdict[usable & borrowed])) if (usable & borrowed).any() else None,
@@ -762,7 +800,10 @@ def stability_probabilities(ms, s: np.ndarray, seed, n_draws: int) -> tuple[dict
         "method": "mean over the usable applications of P(stable | data of the application): the share of "
                   f"stable draws of its posterior, {k} under each of {B} population replicates (applications "
                   "without a covariance: their 0/1 verdict); sd = sqrt(E_b[sum_i p_ib (1 - p_ib)] / n^2 + "
-                  "Var_b(mean_i p_ib)), lo/hi = expected -+ 1.96 sd"}}
+                  "Var_b(mean_i p_ib) + sum_g [(sum_{i in g} s_i)^2 - sum_{i in g} s_i^2] / n^2), s_i = "
+                  "sqrt(p_i (1 - p_i)), g the groups of borrowing applications (non-identifiable, inadmissible: "
+                  "selected by their own data, their outcomes counted as fully correlated), lo/hi = expected "
+                  "-+ 1.96 sd"}}
     columns = {"p_stable_given_data": verdict, "borrowed": borrowed_column(ms.records)}
     return entry, columns
 
