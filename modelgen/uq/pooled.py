@@ -27,7 +27,9 @@ outside the region are not counted as stable or as squeal (:func:`stability_prob
 ``P(stable | data of application i)`` by seeded draws through the model's evaluator under
 every replicate (the posterior predictive), and P(stable) as the mean of those with the
 standard deviation of the realised share given the data, the population's uncertainty
-included (``results.MODEL.pooling.p_stable``: ``expected``, ``sd``, ``lo``, ``hi``), and
+and the borrowing applications' common selection (:func:`selection_variance`) included
+(``results.MODEL.pooling.p_stable``: ``expected``, ``sd``, ``sd_within``, ``sd_population``,
+``sd_selection``, ``lo``, ``hi``), and
 ``misfit_note`` (:func:`misfit_note`): in words, when the fitted law leaves a systematic
 misfit that the interval does not cover.
 """
@@ -45,7 +47,8 @@ N_REPLICATES = 20
 MIN_DRAWS_PER_REPLICATE = 50
 
 METHOD = ("random-effects model of the per-application parameters (log where positive): population mean and "
-          "covariance by EM on every application's estimate with its own covariance (an accuracy floor of "
+          "covariance by EM (restricted maximum likelihood, the mean integrated out) on every application's estimate "
+          "with its own covariance (an accuracy floor of "
           f"{100 * ACCURACY_FLOOR:g} % of each component's typical size added; undetermined parameters "
           "integrated out), refitted on resamples of the applications for its own uncertainty; each "
           "application's posterior = precision-weighted "
