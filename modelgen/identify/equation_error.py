@@ -44,6 +44,7 @@ from . import library as _library
 from . import tvr as _tvr
 from .base import Estimator, _weights, downsample
 from .covariance import column_norms, sandwich
+from .dense import pinv_hermitian, svd_thin
 from .gauss_newton import correlation_time
 from .noise import equation_error_meat, library_slopes, regressor_noise_bias
 
@@ -79,7 +80,7 @@ class ShiftedRefit:
             scale = np.sqrt(np.einsum("kii->ki", A))
             scale = np.where(scale > 0, scale, 1.0)
             An = A / scale[:, :, None] / scale[:, None, :]
-            inv = np.linalg.pinv(An, rcond=max(self.rcond**2, 1e-15), hermitian=True)
+            inv = pinv_hermitian(An, max(self.rcond**2, 1e-15))
             coefs.append(np.einsum("kij,kj->ki", inv, rhs / scale) / scale)
         out = lib.to_parameters(coefs)
         if self.blocked:
@@ -143,7 +144,7 @@ class BatchRefit:
             scale = np.sqrt(np.einsum("kii->ki", A))
             scale = np.where(scale > 0, scale, 1.0)
             An = A / scale[:, :, None] / scale[:, None, :]
-            inv = np.linalg.pinv(An, rcond=self.rcond[apps], hermitian=True)
+            inv = pinv_hermitian(An, self.rcond[apps])
             coefs.append((inv @ (rhs / scale)[:, :, None])[:, :, 0] / scale)
         out = self.first.library.to_parameters(coefs)
         out[self.blocked[apps]] = np.nan
@@ -177,7 +178,7 @@ def _solve(Theta: np.ndarray, y: np.ndarray, rcond: float):
     below ``rcond`` of the largest dropped: ``(ξ (k,), s, Vt, good)``."""
     norms = column_norms(Theta)
     norms = np.where(norms > 0, norms, 1.0)
-    U, s, Vt = np.linalg.svd(Theta / norms, full_matrices=False)
+    U, s, Vt = svd_thin(Theta / norms)
     good = s > rcond * s[0]
     inv = np.where(good, 1.0 / np.where(good, s, 1.0), 0.0)
     return (Vt.T @ (inv * (U.T @ y))) / norms, s, Vt, good
@@ -190,7 +191,7 @@ def _normal_solve(Theta: np.ndarray, y: np.ndarray, rcond: float) -> np.ndarray:
     norms = column_norms(Theta)
     norms = np.where(norms > 0, norms, 1.0)
     X = Theta / norms
-    return np.linalg.pinv(X.T @ X, rcond=max(rcond**2, 1e-15), hermitian=True) @ (X.T @ y) / norms
+    return pinv_hermitian(X.T @ X, max(rcond**2, 1e-15)) @ (X.T @ y) / norms
 
 
 def coefficient_covariance(regressions: list, samples: np.ndarray, rcond: float, meat=None) -> np.ndarray:
