@@ -159,3 +159,15 @@ def test_gradient_transpose_is_the_sparse_product_to_the_last_bit(n):
     for dt in (0.01, 1.0 / 300.0, 0.7):
         X = rng.standard_normal((n, 3)) * 10.0 ** rng.uniform(-4, 4, (n, 1))
         np.testing.assert_array_equal(noise.gradient_transpose(X, dt), tvr.gradient_matrix(n, dt).T @ X)
+
+
+def test_the_fits_library_matrices_passed_in_give_the_same_bias(stop_fit_arguments):
+    """The fit hands the errors-in-variables bias the library matrices it evaluated for its
+    regressions (once per fit instead of once per step): the same numbers as evaluated here."""
+    args, kwargs = stop_fit_arguments
+    assert kwargs.get("thetas") is not None
+    lib, values = args[0], args[1]
+    assert all(t.tobytes() == lib.evaluate(values, j).tobytes() for j, t in enumerate(kwargs["thetas"]))
+    given = noise.regressor_noise_bias(*args, **kwargs)
+    fresh = noise.regressor_noise_bias(*args, **{k: v for k, v in kwargs.items() if k != "thetas"})
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(given, fresh))

@@ -151,11 +151,12 @@ class BatchRefit:
         return out
 
 
-def _regress(lib, j: int, values: dict, target: np.ndarray, rows: slice, rcond: float):
+def _regress(lib, j: int, values: dict, target: np.ndarray, rows: slice, rcond: float, theta=None):
     """Least squares of one rate: coefficients (k,), the regression (library rows (m, k),
     residuals (m,)) for the joint covariance, indices of terms in exactly-degenerate
-    directions, diagnostics."""
-    Theta = lib.evaluate(values, j)[rows]
+    directions, diagnostics. ``theta``: the rate's library matrix on ``values`` where already
+    evaluated (None: evaluated here)."""
+    Theta = (lib.evaluate(values, j) if theta is None else theta)[rows]
     y = target[rows]
     xi, s, Vt, good = _solve(Theta, y, rcond)
     flagged = set()
@@ -414,9 +415,13 @@ class EquationError(Estimator):
                  for j, state in enumerate(lib.states)]
         p_first = lib.to_parameters(first)
         fitted_values, fitted_derivs = self._without_smoothing_bias(signals, values, derivs, first, p_first)
+        # the library on the corrected data, evaluated once for the regressions, the scores'
+        # covariance, the errors-in-variables bias and the refit data (each evaluated it again)
+        thetas = [lib.evaluate(fitted_values, j) for j in range(len(lib.states))]
         coefs, regressions, flagged, unexplained, conditions = [], [], [], [], []
         for j, state in enumerate(lib.states):
-            xi, regression, bad, d = _regress(lib, j, fitted_values, fitted_derivs[state], rows, opts.rcond)
+            xi, regression, bad, d = _regress(lib, j, fitted_values, fitted_derivs[state], rows, opts.rcond,
+                                              thetas[j])
             coefs.append(xi)
             regressions.append(regression)
             flagged.append(bad)
@@ -428,11 +433,11 @@ class EquationError(Estimator):
         smoothers, noise, colour = self._noise(signals, values)
         slopes = library_slopes(lib, fitted_values, smoothers, noise)
         meat = equation_error_meat(lib, fitted_values, coefs, fitted_derivs, rows, smoothers, noise, signals.dt,
-                                   colour, slopes, self.model_error)
+                                   colour, slopes, self.model_error, thetas=thetas)
         coefficient_cov = coefficient_covariance(regressions, np.flatnonzero(rows), opts.rcond, meat)
         # the regressors' noise's bias (errors in variables), removed to first order
         eiv, eiv_jacobians = regressor_noise_bias(lib, fitted_values, coefs, rows, smoothers, noise, signals.dt,
-                                                  opts.rcond, slopes=slopes, jacobian=True)
+                                                  opts.rcond, slopes=slopes, jacobian=True, thetas=thetas)
         corrected = [c - b for c, b in zip(coefs, eiv)]
         full_cov, errors = _parameter_covariance(lib, corrected, coefficient_cov)
         p_smoothed = lib.to_parameters(coefs)
@@ -472,7 +477,9 @@ class EquationError(Estimator):
         self.covariance_ = full_cov
         self._simulate_and_band(values, inputs, signals, observed)
         # refits reproduce the corrected coefficients: the target less the fitted rate of the eiv bias
-        refit_derivs = {s: fitted_derivs[s] - lib.evaluate(fitted_values, j) @ eiv[j] for j, s in enumerate(lib.states)}
+        if settled is not None:          # the data corrected again: their library too
+            thetas = [lib.evaluate(fitted_values, j) for j in range(len(lib.states))]
+        refit_derivs = {s: fitted_derivs[s] - thetas[j] @ eiv[j] for j, s in enumerate(lib.states)}
         self._refitter = self._refit_data(fitted_values, refit_derivs, rows, tuple(blocked))
         self.values_, self.inputs_ = values, inputs
         return self

@@ -105,7 +105,7 @@ def _bounded(lib, values: dict) -> bool:
 
 def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.ndarray, smoothers: dict,
                         noise: dict, dt: float, colour: dict | None = None, slopes: dict | None = None,
-                        process: dict | None = None) -> np.ndarray:
+                        process: dict | None = None, thetas: list | None = None) -> np.ndarray:
     """Covariance (K, K) of the stacked scores of every rate from the columns' white noise.
 
     ``lib``: the known-structure library; ``values``: variable -> smoothed (n,); ``coefs``:
@@ -117,14 +117,16 @@ def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.n
     variances (q,)) of a known error in that measured column besides its white noise, ``columns @
     c`` with independent ``c`` of those variances (the generator's within-application model
     error, :func:`.calibration.within_error_process`): it adds ``(P_sᵀ E) V (P_sᵀ E)ᵀ`` with
-    ``P_s = W_s H_s⁻¹ B_s`` before the white noise's colouring.
+    ``P_s = W_s H_s⁻¹ B_s`` before the white noise's colouring; ``thetas``: the library
+    matrices Θ_j (n, k_j) on ``values`` where already evaluated (None: evaluated here).
     """
     if slopes is None:
         slopes = library_slopes(lib, values, smoothers, noise)
     n = rows.size
     every = bool(rows.all())              # no row left out (no missing sample, no trim): no masking
     R = rows.astype(np.float64)
-    thetas = [lib.evaluate(values, j) for j in range(len(lib.states))]
+    if thetas is None:
+        thetas = [lib.evaluate(values, j) for j in range(len(lib.states))]
     resid = [derivs[state] - thetas[j] @ coefs[j] for j, state in enumerate(lib.states)]
     if not every:
         resid = [R * e for e in resid]
@@ -210,7 +212,8 @@ def smoothed_noise_moments(H: np.ndarray, weights: np.ndarray | None, sigma: flo
 
 
 def regressor_noise_bias(lib, values: dict, coefs: list, rows: np.ndarray, smoothers: dict, noise: dict,
-                         dt: float, rcond: float, slopes: dict | None = None, jacobian: bool = False):
+                         dt: float, rcond: float, slopes: dict | None = None, jacobian: bool = False,
+                         thetas: list | None = None):
     """Per rate: the coefficients' bias (k_j,) from the smoothed regressors' noise (errors in
     variables, module doc). Each column's noise (level ``noise``) is independent, so only
     its smoothed variance ``v_s(t)`` and the covariance ``c_s(t)`` with its own smoothed
@@ -222,15 +225,16 @@ def regressor_noise_bias(lib, values: dict, coefs: list, rows: np.ndarray, smoot
     ``jacobian``: also return, per rate, ``∂(ξ − b(ξ))/∂ξ = I + (ΘᵀΘ)⁻¹ E[ΔΘᵀΔΘ]`` (k_j, k_j):
     the bias is linear in the coefficients it is evaluated at (its attenuation term), so the
     corrected coefficients carry their noise amplified by this (de-attenuation), exactly.
-    Returns ``(biases, jacobians)`` then."""
+    Returns ``(biases, jacobians)`` then. ``thetas``: the library matrices on ``values`` where
+    already evaluated (None: evaluated here)."""
     moments = {name: smoothed_noise_moments(H, weights, noise[name], dt)
                for name, (H, weights) in smoothers.items() if noise.get(name, 0.0) > 0 and name in values}
-    return _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothers, noise, jacobian)
+    return _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothers, noise, jacobian, thetas)
 
 
 def regressor_noise_bias_sampled(lib, values: dict, coefs: list, rows: np.ndarray, smoothers: dict, noise: dict,
                                  dt: float, rcond: float, draws: int = 4, slopes: dict | None = None,
-                                 seed: int = 0) -> list:
+                                 seed: int = 0, thetas: list | None = None) -> list:
     """:func:`regressor_noise_bias` with the moments estimated from ``draws`` noise vectors
     (fixed ``seed``) propagated through each column's smoother: the previous implementation,
     kept as the reference (tests, ``benchmarks/bench_eiv_bias.py``); it converges to the exact
@@ -246,10 +250,11 @@ def regressor_noise_bias_sampled(lib, values: dict, coefs: list, rows: np.ndarra
         f = sigma * rng.standard_normal((n, draws))
         d = solve_banded(H, f if weights is None else weights[:, None] * f)
         moments[name] = (np.mean(d * d, axis=1), np.mean(d * (G @ d), axis=1))
-    return _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothers, noise)
+    return _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothers, noise, thetas=thetas)
 
 
-def _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothers, noise, jacobian=False):
+def _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothers, noise, jacobian=False,
+                       thetas=None):
     """``(ΘᵀΘ)⁻¹ (E[ΔΘᵀ Δu̇_j] − E[ΔΘᵀ ΔΘ] ξ_j)`` per rate over the regression ``rows`` from
     each noisy column's ``moments`` (variance (n,), covariance with its derivative (n,));
     with ``jacobian`` also ``I + (ΘᵀΘ)⁻¹ E[ΔΘᵀ ΔΘ]`` per rate."""
@@ -259,7 +264,7 @@ def _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothe
     moments = {name: (var[rows], cov[rows]) for name, (var, cov) in moments.items()}
     biases, jacobians = [], []
     for j, state in enumerate(lib.states):
-        theta = lib.evaluate(values, j)
+        theta = lib.evaluate(values, j) if thetas is None else thetas[j]
         k = theta.shape[1]
         score = np.zeros(k)
         attenuation = np.zeros((k, k))                 # E[ΔΘᵀ ΔΘ]
