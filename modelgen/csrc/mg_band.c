@@ -275,3 +275,21 @@ long mg_tvr_steps(long m, const long *n, const double *par, const double *const 
     }
     return failed;
 }
+
+
+/* The sum of squares of each column of a row-major (m, k) matrix x, accumulated row by row
+ * from 0: the order numpy.add.reduce(x * x, axis=0) takes on a C-contiguous x with k >= 2
+ * (each product rounded, then added to its column's sum), so the same numbers. The column
+ * normalisation of the fits' regressions (modelgen.identify.dense.column_norms), where
+ * NumPy's reduction, an inner loop of k elements per row, cost 15 times the arithmetic. */
+long mg_column_sumsq(long m, long k, const double *x, double *out)
+{
+    for (long j = 0; j < k; ++j)
+        out[j] = 0.0;
+    for (long i = 0; i < m; ++i) {
+        const double *r = x + i * k;
+        for (long j = 0; j < k; ++j)
+            out[j] += r[j] * r[j];
+    }
+    return 0;
+}

@@ -10,6 +10,11 @@ square in their last two axes). :func:`eigh` and :func:`svd_thin` are ``numpy.li
 and ``numpy.linalg.svd(..., full_matrices=False)`` so, for the regressions' column-normalised
 libraries (m × k) and their Gram matrices. A decomposition that does not converge raises
 ``numpy.linalg.LinAlgError`` as NumPy's does.
+
+:func:`column_norms` is :func:`.covariance.column_norms` (``sqrt(add.reduce(X * X, axis=0))``)
+by one compiled pass (``csrc/mg_band.c``, the order NumPy's reduction takes); the regressions
+normalise their libraries' columns with it four times per fit (2.5 % of the default study's
+fits by py-spy, an inner loop of 3 or 4 elements per row in NumPy).
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.linalg import LinAlgError, _umath_linalg
 
-__all__ = ["pinv_hermitian", "eigh", "svd_thin"]
+__all__ = ["pinv_hermitian", "eigh", "svd_thin", "column_norms"]
 
 
 def _not_converged(err, flag):
@@ -63,3 +68,22 @@ def pinv_hermitian(a: np.ndarray, rcond) -> np.ndarray:
     s = np.divide(1, s, where=large, out=s)
     s[~large] = 0
     return np.matmul(np.swapaxes(vt, -1, -2), np.multiply(s[..., np.newaxis], np.swapaxes(u, -1, -2)))
+
+
+def column_norms(X: np.ndarray) -> np.ndarray:
+    """The Euclidean norm of each column of a float64 matrix ``X`` (m, k): the numbers of
+    :func:`.covariance.column_norms` to the bit. Compiled for a C-contiguous ``X`` with k >= 2
+    (NumPy sums its columns row by row there, and so does the kernel; a single column NumPy
+    sums pairwise, so that, other layouts and no C compiler take NumPy's reduction)."""
+    fn = _sumsq_kernel()
+    if fn is None or X.ndim != 2 or X.shape[1] < 2 or X.dtype != np.float64 or not X.flags.c_contiguous:
+        return np.sqrt(np.add.reduce(X * X, axis=0))
+    out = np.empty(X.shape[1])
+    fn(X.shape[0], X.shape[1], X.ctypes.data, out.ctypes.data)
+    return np.sqrt(out)
+
+
+def _sumsq_kernel():
+    from .tvr import _band_library
+
+    return _band_library().get("mg_column_sumsq")

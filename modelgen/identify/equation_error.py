@@ -43,8 +43,8 @@ from . import intervals as _intervals
 from . import library as _library
 from . import tvr as _tvr
 from .base import Estimator, _weights, downsample
-from .covariance import column_norms, sandwich
-from .dense import pinv_hermitian, svd_thin
+from .covariance import sandwich
+from .dense import column_norms, pinv_hermitian, svd_thin
 from .gauss_newton import correlation_time
 from .noise import equation_error_meat, library_slopes, regressor_noise_bias
 

@@ -40,7 +40,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import dense as _dense
-from .covariance import column_norms
+from .dense import column_norms
 from .library import monomials
 from .tvr import gradient_matrix, noise_band, solve_banded
 
