@@ -171,3 +171,42 @@ def test_the_fits_library_matrices_passed_in_give_the_same_bias(stop_fit_argumen
     given = noise.regressor_noise_bias(*args, **kwargs)
     fresh = noise.regressor_noise_bias(*args, **{k: v for k, v in kwargs.items() if k != "thetas"})
     assert all(a.tobytes() == b.tobytes() for a, b in zip(given, fresh))
+
+
+def test_compiled_score_block_is_the_numpy_expressions_bytes():
+    """``noise.add_score_block`` (one compiled pass, ``mg_score_block``) adds to the block what
+    the NumPy expressions it replaced add, byte for byte: with and without the rows' mask, on
+    a block already holding the derivative part, at any offset, with NaN and signed zeros."""
+    rng = np.random.default_rng(21)
+    assert noise._score_kernel() is not None            # the test machine has a C compiler
+    for n, k, K, off in ((3089, 3, 6, 0), (3089, 3, 6, 3), (17, 1, 4, 2), (500, 4, 4, 0)):
+        dTheta = rng.normal(size=(n, k)) * 10.0 ** rng.uniform(-8, 8, size=k)
+        dTheta[:, 0] = 0.0 if k > 1 else dTheta[:, 0]   # a column without the variable
+        theta = rng.normal(size=(n, k)) * 10.0 ** rng.uniform(-3, 3, size=k)
+        resid, xi = rng.normal(size=n), rng.normal(size=k)
+        resid[5] = -0.0
+        theta[7, -1] = np.nan
+        rows = rng.uniform(size=n) > 0.1
+        for R in (None, rows.astype(np.float64)):
+            B0 = np.zeros((n, K))
+            B0[:, off:off + k] = rng.normal(size=(n, k))   # the derivative part of the own state
+            got, expected = B0.copy(), B0.copy()
+            noise.add_score_block(got, off, dTheta, resid, dTheta @ xi, theta, R)
+            noise.add_score_block_reference(expected, off, dTheta, resid, dTheta @ xi, theta, R)
+            assert got.tobytes() == expected.tobytes(), (n, k, off, R is None)
+
+
+def test_meat_with_the_compiled_score_blocks_is_the_numpy_meat(stop_fit_arguments, monkeypatch):
+    """The scores' covariance of a stop's fit (with and without dropouts, so with the rows'
+    mask) is the same to the bit with the compiled score blocks as with the NumPy ones."""
+    from modelgen.identify import equation_error
+
+    args, kwargs = stop_fit_arguments
+    lib, values, coefs, rows, smoothers, noise_levels, dt = args[:7]
+    derivs = {s: np.gradient(values[s], dt) for s in lib.states}     # any derivative: the meat's arithmetic is compared
+    meat = equation_error.equation_error_meat(lib, values, coefs, derivs, rows, smoothers, noise_levels, dt,
+                                              thetas=kwargs.get("thetas"))
+    monkeypatch.setattr(noise, "_score_kernel", lambda: None)
+    reference = equation_error.equation_error_meat(lib, values, coefs, derivs, rows, smoothers, noise_levels, dt)
+    assert np.all(np.isfinite(meat)) and np.any(meat != 0)
+    assert meat.tobytes() == reference.tobytes()

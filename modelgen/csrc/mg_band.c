@@ -293,3 +293,29 @@ long mg_column_sumsq(long m, long k, const double *x, double *out)
     }
     return 0;
 }
+
+
+/* One rate's block of the equation-error scores' sensitivity to a column's noise
+ * (modelgen.identify.noise.equation_error_meat): for the block of k columns at column
+ * offset off of b (n, nb) row-major,
+ *     b[t][off + c] += r[t] * (d[t][c] * e[t] - s[t] * th[t][c])
+ * with d = dTheta (n, k), e the residuals (n), s = dTheta @ xi (n), th = Theta (n, k), and
+ * r the regression rows' 0/1 mask (NULL: every row, no factor). The NumPy expressions'
+ * operations in their order (the product d e, less the product s th, times r, added to
+ * b), so the same numbers; one pass instead of five over the block. */
+long mg_score_block(long n, long nb, long off, long k, const double *d, const double *e, const double *s,
+                    const double *th, const double *r, double *b)
+{
+    for (long t = 0; t < n; ++t) {
+        const double *dt = d + t * k, *tt = th + t * k;
+        double *bt = b + t * nb + off;
+        for (long c = 0; c < k; ++c) {
+            double term = dt[c] * e[t];
+            term -= s[t] * tt[c];
+            if (r)
+                term = r[t] * term;
+            bt[c] += term;
+        }
+    }
+    return 0;
+}

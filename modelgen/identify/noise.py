@@ -146,9 +146,8 @@ def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.n
             dTheta = slopes[name, j]
             if not np.any(dTheta):
                 continue
-            term = dTheta * resid[j][:, None]
-            term -= (dTheta @ coefs[j])[:, None] * thetas[j]
-            block += term if every else R[:, None] * term
+            add_score_block(B, int(offsets[j]), dTheta, resid[j], dTheta @ coefs[j], thetas[j],
+                            None if every else R)
         if not np.any(B):
             continue
         P = solve_banded(H, B)
@@ -159,6 +158,41 @@ def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.n
         P = coloured(P, phi) if phi > 0 else P
         meat += sigma * sigma * (P.T @ P)
     return meat
+
+
+def add_score_block(B: np.ndarray, offset: int, dTheta: np.ndarray, resid: np.ndarray, s: np.ndarray,
+                    theta: np.ndarray, R: np.ndarray | None) -> None:
+    """``B[:, offset:offset + k] += R (dTheta ⊙ e − (dTheta ξ) ⊙ Θ)`` in place: one rate's part of
+    a column's score sensitivity in :func:`equation_error_meat` (``B`` (n, K) C-ordered float64,
+    ``dTheta``, ``theta`` (n, k), ``resid`` e and ``s = dTheta @ ξ`` (n,), ``R`` the rows' 0/1
+    mask or None). One compiled pass (``csrc/mg_band.c``, the NumPy expressions' operations in
+    their order: the same numbers as :func:`add_score_block_reference`, which runs without a C
+    compiler); the five NumPy passes over each block were the meat's largest cost after its
+    banded solves."""
+    fn = _score_kernel()
+    k = theta.shape[1]
+    if fn is None or not (B.flags.c_contiguous and B.dtype == np.float64):
+        add_score_block_reference(B, offset, dTheta, resid, s, theta, R)
+        return
+    arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in (dTheta, resid, s, theta)]
+    mask = None if R is None else np.ascontiguousarray(R, dtype=np.float64)
+    d, e, sv, th = arrays
+    fn(B.shape[0], B.shape[1], offset, k, d.ctypes.data, e.ctypes.data, sv.ctypes.data, th.ctypes.data,
+       None if mask is None else mask.ctypes.data, B.ctypes.data)
+
+
+def add_score_block_reference(B, offset, dTheta, resid, s, theta, R) -> None:
+    """:func:`add_score_block` by NumPy expressions (the implementation before the compiled pass)."""
+    block = B[:, offset:offset + theta.shape[1]]
+    term = dTheta * resid[:, None]
+    term -= s[:, None] * theta
+    block += term if R is None else R[:, None] * term
+
+
+def _score_kernel():
+    from .tvr import _band_library
+
+    return _band_library().get("mg_score_block")
 
 
 def _propagated(smoothers: dict, values: dict, noise: dict, process: dict) -> list:

@@ -82,7 +82,8 @@ def _band_library() -> dict:
                                       "mg_tvr_steps": [long] + [ptr] * 10,
                                       "mg_pentadiag_factor": [long] + [ptr] * 2,
                                       "mg_pentadiag_substitute": [long, long] + [ptr] * 2,
-                                      "mg_column_sumsq": [long, long] + [ptr] * 2})
+                                      "mg_column_sumsq": [long, long] + [ptr] * 2,
+                                      "mg_score_block": [long] * 4 + [ptr] * 6})
     for fn in fns.values():
         fn.restype = ctypes.c_long
     return fns
