@@ -408,19 +408,26 @@ def _compose(integ: Integrator, x: np.ndarray, out: np.ndarray, compiled: bool =
     for k0 in range(0, T - 1, K):
         ks = np.arange(k0, min(k0 + K, T - 1) + 1)
         terms, F = integ._step_maps(apps, integ.inputs(apps, ks), np.ones((B, len(ks) - 1), dtype=bool))
+        if kernel is not None:
+            # the step maps' blocks E (K, B, n, n) and f (K, B, n) written directly (the same
+            # values as the blocks of the augmented M below, without M and its two copies)
+            E, f = np.zeros((len(ks) - 1, B, n, n)), np.zeros((len(ks) - 1, B, n))
+            for i, row in enumerate(terms):
+                for j, e in row:
+                    E[:, :, i, j] = e
+                if F[i] is not None:
+                    f[:, :, i] = F[i]
+            start = np.ascontiguousarray(out[:, :, k0])
+            chunk = np.empty((B, n, len(ks)))
+            kernel(B, n, len(ks), E.ctypes.data, f.ctypes.data, start.ctypes.data, chunk.ctypes.data)
+            out[:, :, k0 + 1:k0 + len(ks)] = chunk[:, :, 1:]
+            continue
         M = np.zeros((len(ks) - 1, B, n + 1, n + 1))
         for i, row in enumerate(terms):
             for j, e in row:
                 M[:, :, i, j] = e
             if F[i] is not None:
                 M[:, :, i, n] = F[i]
-        if kernel is not None:
-            E, f = np.ascontiguousarray(M[:, :, :n, :n]), np.ascontiguousarray(M[:, :, :n, n])
-            start = np.ascontiguousarray(out[:, :, k0])
-            chunk = np.empty((B, n, len(ks)))
-            kernel(B, n, len(ks), E.ctypes.data, f.ctypes.data, start.ctypes.data, chunk.ctypes.data)
-            out[:, :, ks[1:]] = chunk[:, :, 1:]
-            continue
         M[:, :, n, n] = 1.0
         step = 1
         while step < M.shape[0]:          # M[k] <- M[k] @ ... @ M[0] (Hillis-Steele)
