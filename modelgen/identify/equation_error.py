@@ -43,7 +43,8 @@ from . import intervals as _intervals
 from . import library as _library
 from . import tvr as _tvr
 from .base import Estimator, _weights, downsample
-from .covariance import column_norms, sandwich
+from .covariance import sandwich
+from .dense import column_norms, pinv_hermitian, svd_thin
 from .gauss_newton import correlation_time
 from .noise import equation_error_meat, library_slopes, regressor_noise_bias
 
@@ -79,7 +80,7 @@ class ShiftedRefit:
             scale = np.sqrt(np.einsum("kii->ki", A))
             scale = np.where(scale > 0, scale, 1.0)
             An = A / scale[:, :, None] / scale[:, None, :]
-            inv = np.linalg.pinv(An, rcond=max(self.rcond**2, 1e-15), hermitian=True)
+            inv = pinv_hermitian(An, max(self.rcond**2, 1e-15))
             coefs.append(np.einsum("kij,kj->ki", inv, rhs / scale) / scale)
         out = lib.to_parameters(coefs)
         if self.blocked:
@@ -143,18 +144,19 @@ class BatchRefit:
             scale = np.sqrt(np.einsum("kii->ki", A))
             scale = np.where(scale > 0, scale, 1.0)
             An = A / scale[:, :, None] / scale[:, None, :]
-            inv = np.linalg.pinv(An, rcond=self.rcond[apps], hermitian=True)
+            inv = pinv_hermitian(An, self.rcond[apps])
             coefs.append((inv @ (rhs / scale)[:, :, None])[:, :, 0] / scale)
         out = self.first.library.to_parameters(coefs)
         out[self.blocked[apps]] = np.nan
         return out
 
 
-def _regress(lib, j: int, values: dict, target: np.ndarray, rows: slice, rcond: float):
+def _regress(lib, j: int, values: dict, target: np.ndarray, rows: slice, rcond: float, theta=None):
     """Least squares of one rate: coefficients (k,), the regression (library rows (m, k),
     residuals (m,)) for the joint covariance, indices of terms in exactly-degenerate
-    directions, diagnostics."""
-    Theta = lib.evaluate(values, j)[rows]
+    directions, diagnostics. ``theta``: the rate's library matrix on ``values`` where already
+    evaluated (None: evaluated here)."""
+    Theta = (lib.evaluate(values, j) if theta is None else theta)[rows]
     y = target[rows]
     xi, s, Vt, good = _solve(Theta, y, rcond)
     flagged = set()
@@ -177,7 +179,7 @@ def _solve(Theta: np.ndarray, y: np.ndarray, rcond: float):
     below ``rcond`` of the largest dropped: ``(ξ (k,), s, Vt, good)``."""
     norms = column_norms(Theta)
     norms = np.where(norms > 0, norms, 1.0)
-    U, s, Vt = np.linalg.svd(Theta / norms, full_matrices=False)
+    U, s, Vt = svd_thin(Theta / norms)
     good = s > rcond * s[0]
     inv = np.where(good, 1.0 / np.where(good, s, 1.0), 0.0)
     return (Vt.T @ (inv * (U.T @ y))) / norms, s, Vt, good
@@ -190,7 +192,7 @@ def _normal_solve(Theta: np.ndarray, y: np.ndarray, rcond: float) -> np.ndarray:
     norms = column_norms(Theta)
     norms = np.where(norms > 0, norms, 1.0)
     X = Theta / norms
-    return np.linalg.pinv(X.T @ X, rcond=max(rcond**2, 1e-15), hermitian=True) @ (X.T @ y) / norms
+    return pinv_hermitian(X.T @ X, max(rcond**2, 1e-15)) @ (X.T @ y) / norms
 
 
 def coefficient_covariance(regressions: list, samples: np.ndarray, rcond: float, meat=None) -> np.ndarray:
@@ -413,9 +415,13 @@ class EquationError(Estimator):
                  for j, state in enumerate(lib.states)]
         p_first = lib.to_parameters(first)
         fitted_values, fitted_derivs = self._without_smoothing_bias(signals, values, derivs, first, p_first)
+        # the library on the corrected data, evaluated once for the regressions, the scores'
+        # covariance, the errors-in-variables bias and the refit data (each evaluated it again)
+        thetas = [lib.evaluate(fitted_values, j) for j in range(len(lib.states))]
         coefs, regressions, flagged, unexplained, conditions = [], [], [], [], []
         for j, state in enumerate(lib.states):
-            xi, regression, bad, d = _regress(lib, j, fitted_values, fitted_derivs[state], rows, opts.rcond)
+            xi, regression, bad, d = _regress(lib, j, fitted_values, fitted_derivs[state], rows, opts.rcond,
+                                              thetas[j])
             coefs.append(xi)
             regressions.append(regression)
             flagged.append(bad)
@@ -427,11 +433,11 @@ class EquationError(Estimator):
         smoothers, noise, colour = self._noise(signals, values)
         slopes = library_slopes(lib, fitted_values, smoothers, noise)
         meat = equation_error_meat(lib, fitted_values, coefs, fitted_derivs, rows, smoothers, noise, signals.dt,
-                                   colour, slopes, self.model_error)
+                                   colour, slopes, self.model_error, thetas=thetas)
         coefficient_cov = coefficient_covariance(regressions, np.flatnonzero(rows), opts.rcond, meat)
         # the regressors' noise's bias (errors in variables), removed to first order
         eiv, eiv_jacobians = regressor_noise_bias(lib, fitted_values, coefs, rows, smoothers, noise, signals.dt,
-                                                  opts.rcond, slopes=slopes, jacobian=True)
+                                                  opts.rcond, slopes=slopes, jacobian=True, thetas=thetas)
         corrected = [c - b for c, b in zip(coefs, eiv)]
         full_cov, errors = _parameter_covariance(lib, corrected, coefficient_cov)
         p_smoothed = lib.to_parameters(coefs)
@@ -471,7 +477,9 @@ class EquationError(Estimator):
         self.covariance_ = full_cov
         self._simulate_and_band(values, inputs, signals, observed)
         # refits reproduce the corrected coefficients: the target less the fitted rate of the eiv bias
-        refit_derivs = {s: fitted_derivs[s] - lib.evaluate(fitted_values, j) @ eiv[j] for j, s in enumerate(lib.states)}
+        if settled is not None:          # the data corrected again: their library too
+            thetas = [lib.evaluate(fitted_values, j) for j in range(len(lib.states))]
+        refit_derivs = {s: fitted_derivs[s] - thetas[j] @ eiv[j] for j, s in enumerate(lib.states)}
         self._refitter = self._refit_data(fitted_values, refit_derivs, rows, tuple(blocked))
         self.values_, self.inputs_ = values, inputs
         return self

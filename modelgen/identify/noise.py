@@ -39,7 +39,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .covariance import column_norms
+from . import dense as _dense
+from .dense import column_norms
 from .library import monomials
 from .tvr import gradient_matrix, noise_band, solve_banded
 
@@ -104,7 +105,7 @@ def _bounded(lib, values: dict) -> bool:
 
 def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.ndarray, smoothers: dict,
                         noise: dict, dt: float, colour: dict | None = None, slopes: dict | None = None,
-                        process: dict | None = None) -> np.ndarray:
+                        process: dict | None = None, thetas: list | None = None) -> np.ndarray:
     """Covariance (K, K) of the stacked scores of every rate from the columns' white noise.
 
     ``lib``: the known-structure library; ``values``: variable -> smoothed (n,); ``coefs``:
@@ -116,14 +117,16 @@ def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.n
     variances (q,)) of a known error in that measured column besides its white noise, ``columns @
     c`` with independent ``c`` of those variances (the generator's within-application model
     error, :func:`.calibration.within_error_process`): it adds ``(P_sᵀ E) V (P_sᵀ E)ᵀ`` with
-    ``P_s = W_s H_s⁻¹ B_s`` before the white noise's colouring.
+    ``P_s = W_s H_s⁻¹ B_s`` before the white noise's colouring; ``thetas``: the library
+    matrices Θ_j (n, k_j) on ``values`` where already evaluated (None: evaluated here).
     """
     if slopes is None:
         slopes = library_slopes(lib, values, smoothers, noise)
     n = rows.size
     every = bool(rows.all())              # no row left out (no missing sample, no trim): no masking
     R = rows.astype(np.float64)
-    thetas = [lib.evaluate(values, j) for j in range(len(lib.states))]
+    if thetas is None:
+        thetas = [lib.evaluate(values, j) for j in range(len(lib.states))]
     resid = [derivs[state] - thetas[j] @ coefs[j] for j, state in enumerate(lib.states)]
     if not every:
         resid = [R * e for e in resid]
@@ -143,9 +146,8 @@ def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.n
             dTheta = slopes[name, j]
             if not np.any(dTheta):
                 continue
-            term = dTheta * resid[j][:, None]
-            term -= (dTheta @ coefs[j])[:, None] * thetas[j]
-            block += term if every else R[:, None] * term
+            add_score_block(B, int(offsets[j]), dTheta, resid[j], dTheta @ coefs[j], thetas[j],
+                            None if every else R)
         if not np.any(B):
             continue
         P = solve_banded(H, B)
@@ -156,6 +158,41 @@ def equation_error_meat(lib, values: dict, coefs: list, derivs: dict, rows: np.n
         P = coloured(P, phi) if phi > 0 else P
         meat += sigma * sigma * (P.T @ P)
     return meat
+
+
+def add_score_block(B: np.ndarray, offset: int, dTheta: np.ndarray, resid: np.ndarray, s: np.ndarray,
+                    theta: np.ndarray, R: np.ndarray | None) -> None:
+    """``B[:, offset:offset + k] += R (dTheta ⊙ e − (dTheta ξ) ⊙ Θ)`` in place: one rate's part of
+    a column's score sensitivity in :func:`equation_error_meat` (``B`` (n, K) C-ordered float64,
+    ``dTheta``, ``theta`` (n, k), ``resid`` e and ``s = dTheta @ ξ`` (n,), ``R`` the rows' 0/1
+    mask or None). One compiled pass (``csrc/mg_band.c``, the NumPy expressions' operations in
+    their order: the same numbers as :func:`add_score_block_reference`, which runs without a C
+    compiler); the five NumPy passes over each block were the meat's largest cost after its
+    banded solves."""
+    fn = _score_kernel()
+    k = theta.shape[1]
+    if fn is None or not (B.flags.c_contiguous and B.dtype == np.float64):
+        add_score_block_reference(B, offset, dTheta, resid, s, theta, R)
+        return
+    arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in (dTheta, resid, s, theta)]
+    mask = None if R is None else np.ascontiguousarray(R, dtype=np.float64)
+    d, e, sv, th = arrays
+    fn(B.shape[0], B.shape[1], offset, k, d.ctypes.data, e.ctypes.data, sv.ctypes.data, th.ctypes.data,
+       None if mask is None else mask.ctypes.data, B.ctypes.data)
+
+
+def add_score_block_reference(B, offset, dTheta, resid, s, theta, R) -> None:
+    """:func:`add_score_block` by NumPy expressions (the implementation before the compiled pass)."""
+    block = B[:, offset:offset + theta.shape[1]]
+    term = dTheta * resid[:, None]
+    term -= s[:, None] * theta
+    block += term if R is None else R[:, None] * term
+
+
+def _score_kernel():
+    from .tvr import _band_library
+
+    return _band_library().get("mg_score_block")
 
 
 def _propagated(smoothers: dict, values: dict, noise: dict, process: dict) -> list:
@@ -209,7 +246,8 @@ def smoothed_noise_moments(H: np.ndarray, weights: np.ndarray | None, sigma: flo
 
 
 def regressor_noise_bias(lib, values: dict, coefs: list, rows: np.ndarray, smoothers: dict, noise: dict,
-                         dt: float, rcond: float, slopes: dict | None = None, jacobian: bool = False):
+                         dt: float, rcond: float, slopes: dict | None = None, jacobian: bool = False,
+                         thetas: list | None = None):
     """Per rate: the coefficients' bias (k_j,) from the smoothed regressors' noise (errors in
     variables, module doc). Each column's noise (level ``noise``) is independent, so only
     its smoothed variance ``v_s(t)`` and the covariance ``c_s(t)`` with its own smoothed
@@ -221,15 +259,16 @@ def regressor_noise_bias(lib, values: dict, coefs: list, rows: np.ndarray, smoot
     ``jacobian``: also return, per rate, ``∂(ξ − b(ξ))/∂ξ = I + (ΘᵀΘ)⁻¹ E[ΔΘᵀΔΘ]`` (k_j, k_j):
     the bias is linear in the coefficients it is evaluated at (its attenuation term), so the
     corrected coefficients carry their noise amplified by this (de-attenuation), exactly.
-    Returns ``(biases, jacobians)`` then."""
+    Returns ``(biases, jacobians)`` then. ``thetas``: the library matrices on ``values`` where
+    already evaluated (None: evaluated here)."""
     moments = {name: smoothed_noise_moments(H, weights, noise[name], dt)
                for name, (H, weights) in smoothers.items() if noise.get(name, 0.0) > 0 and name in values}
-    return _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothers, noise, jacobian)
+    return _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothers, noise, jacobian, thetas)
 
 
 def regressor_noise_bias_sampled(lib, values: dict, coefs: list, rows: np.ndarray, smoothers: dict, noise: dict,
                                  dt: float, rcond: float, draws: int = 4, slopes: dict | None = None,
-                                 seed: int = 0) -> list:
+                                 seed: int = 0, thetas: list | None = None) -> list:
     """:func:`regressor_noise_bias` with the moments estimated from ``draws`` noise vectors
     (fixed ``seed``) propagated through each column's smoother: the previous implementation,
     kept as the reference (tests, ``benchmarks/bench_eiv_bias.py``); it converges to the exact
@@ -245,10 +284,11 @@ def regressor_noise_bias_sampled(lib, values: dict, coefs: list, rows: np.ndarra
         f = sigma * rng.standard_normal((n, draws))
         d = solve_banded(H, f if weights is None else weights[:, None] * f)
         moments[name] = (np.mean(d * d, axis=1), np.mean(d * (G @ d), axis=1))
-    return _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothers, noise)
+    return _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothers, noise, thetas=thetas)
 
 
-def _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothers, noise, jacobian=False):
+def _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothers, noise, jacobian=False,
+                       thetas=None):
     """``(ΘᵀΘ)⁻¹ (E[ΔΘᵀ Δu̇_j] − E[ΔΘᵀ ΔΘ] ξ_j)`` per rate over the regression ``rows`` from
     each noisy column's ``moments`` (variance (n,), covariance with its derivative (n,));
     with ``jacobian`` also ``I + (ΘᵀΘ)⁻¹ E[ΔΘᵀ ΔΘ]`` per rate."""
@@ -258,7 +298,7 @@ def _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothe
     moments = {name: (var[rows], cov[rows]) for name, (var, cov) in moments.items()}
     biases, jacobians = [], []
     for j, state in enumerate(lib.states):
-        theta = lib.evaluate(values, j)
+        theta = lib.evaluate(values, j) if thetas is None else thetas[j]
         k = theta.shape[1]
         score = np.zeros(k)
         attenuation = np.zeros((k, k))                 # E[ΔΘᵀ ΔΘ]
@@ -296,7 +336,7 @@ def _pseudo_solve(gram: np.ndarray, b: np.ndarray, rcond: float) -> np.ndarray:
     """``pinv(gram, rcond, hermitian=True) @ b`` for a small symmetric ``gram`` from its
     eigendecomposition (what ``pinv`` does, without its generic wrapping, which cost more than
     the decomposition at k = 3: cProfile of a warm study)."""
-    w, V = np.linalg.eigh(gram)
+    w, V = _dense.eigh(gram)
     large = np.abs(w) > rcond * np.max(np.abs(w))
     inv = np.where(large, 1.0 / np.where(large, w, 1.0), 0.0)
     return V @ ((inv if b.ndim == 1 else inv[:, None]) * (V.T @ b))
