@@ -208,26 +208,36 @@ class _EMStep:
         return new_mean, 0.5 * (new_cov + new_cov.T) + np.diag(self.floor)
 
 
-def _by_pattern(y, Cz, obs, mean, cov):
-    """Per pattern of observed components (applications that observe the same ones): its
-    components ``idx``, the marginal covariances ``M`` (k, q, q) of its applications'
-    estimates and their residuals ``r`` (k, q) from the population mean."""
+def _patterns(y, Cz, obs) -> list:
+    """The applications grouped by pattern of observed components (those that observe the
+    same ones), once per fit: per pattern its components ``idx``, its applications'
+    estimate covariances ``C`` (k, q, q) and estimates ``y`` (k, q)."""
+    groups = []
     for pattern in np.unique(obs, axis=0):
         idx = np.flatnonzero(pattern)
         if not idx.size:
             continue
         rows = np.flatnonzero(np.all(obs == pattern, axis=1))
-        yield idx, cov[np.ix_(idx, idx)][None] + Cz[np.ix_(rows, idx, idx)], y[np.ix_(rows, idx)] - mean[idx][None]
+        groups.append((idx, Cz[np.ix_(rows, idx, idx)], y[np.ix_(rows, idx)]))
+    return groups
 
 
-def _restricted(y, Cz, obs, cov):
+def _by_pattern(groups, mean, cov):
+    """Per pattern of observed components (:func:`_patterns`): its components ``idx``, the
+    marginal covariances ``M`` (k, q, q) of its applications' estimates and their residuals
+    ``r`` (k, q) from the population mean."""
+    for idx, C, y in groups:
+        yield idx, cov[np.ix_(idx, idx)][None] + C, y - mean[idx][None]
+
+
+def _restricted(groups, cov):
     """REML's term: ``log det H`` of ``H = Σ_i W_i`` (the information on the population mean,
     ``W_i = P_iᵀ M_i⁻¹ P_i`` with ``M_i = P_i S P_iᵀ + C_i``) and its gradient's part
     ``Σ_i W_i H⁻¹ W_i`` (p, p): ``d log det H = −tr(Σ_i W_i H⁻¹ W_i dS)``."""
     p = cov.shape[0]
     blocks = []
     H = np.zeros((p, p))
-    for idx, M, _ in _by_pattern(y, Cz, obs, np.zeros(p), cov):
+    for idx, M, _ in _by_pattern(groups, np.zeros(p), cov):
         Mi = np.linalg.inv(M)
         blocks.append((idx, Mi))
         H[np.ix_(idx, idx)] += Mi.sum(axis=0)
@@ -238,26 +248,26 @@ def _restricted(y, Cz, obs, cov):
     return float(np.linalg.slogdet(H)[1]), D
 
 
-def _marginal_log_likelihood(y, Cz, obs, mean, cov, reml: bool = False) -> float:
+def _marginal_log_likelihood(groups, mean, cov, reml: bool = False) -> float:
     """The marginal log-likelihood of the estimates at (mean, cov); ``reml``: the restricted
     one, ``− ½ log det Σ_i W_i`` added (:func:`_restricted`; its maximum over the mean is the
     REML criterion at cov)."""
     total = 0.0
-    for idx, M, r in _by_pattern(y, Cz, obs, mean, cov):
+    for idx, M, r in _by_pattern(groups, mean, cov):
         sign, logdet = np.linalg.slogdet(M)
         quad = np.einsum("ki,ki->k", r, np.linalg.solve(M, r[:, :, None])[:, :, 0])
         total += float(np.sum(-0.5 * (logdet + quad + idx.size * np.log(2 * np.pi))))
     if reml:
-        total -= 0.5 * _restricted(y, Cz, obs, cov)[0]
+        total -= 0.5 * _restricted(groups, cov)[0]
     return total
 
 
-def _marginal_gradient(y, Cz, obs, mean, cov, reml: bool = False):
+def _marginal_gradient(groups, mean, cov, reml: bool = False):
     """The marginal (``reml``: restricted) log-likelihood, its gradient in ``mean`` (p,) and
     in ``cov`` (p, p) (symmetric: d ll = g_m . dm + tr(G dS))."""
     p = mean.size
     gm, G, total = np.zeros(p), np.zeros((p, p)), 0.0
-    for idx, M, r in _by_pattern(y, Cz, obs, mean, cov):
+    for idx, M, r in _by_pattern(groups, mean, cov):
         Mi = np.linalg.inv(M)
         a = np.einsum("kij,kj->ki", Mi, r)
         total += float(np.sum(-0.5 * (np.linalg.slogdet(M)[1] + np.einsum("ki,ki->k", r, a)
@@ -265,7 +275,7 @@ def _marginal_gradient(y, Cz, obs, mean, cov, reml: bool = False):
         gm[idx] += a.sum(axis=0)
         G[np.ix_(idx, idx)] += 0.5 * (np.einsum("ki,kj->ij", a, a) - Mi.sum(axis=0))
     if reml:
-        logdet, D = _restricted(y, Cz, obs, cov)
+        logdet, D = _restricted(groups, cov)
         total -= 0.5 * logdet
         G += 0.5 * D
     return total, gm, G
@@ -285,7 +295,7 @@ def _near_singular(cov: np.ndarray) -> bool:
 _POLISH_GTOL = 1e-6
 
 
-def _polish(y, Cz, obs, mean, cov, floor, reml: bool = True):
+def _polish(groups, mean, cov, floor, reml: bool = True):
     """Where the EM stops unconverged — it crawls (sublinearly) when the maximum lies where
     the population covariance is singular, some combination of the parameters not varying
     between applications — the marginal likelihood maximised directly from the EM's point:
@@ -306,10 +316,10 @@ def _polish(y, Cz, obs, mean, cov, floor, reml: bool = True):
 
     def objective(t):
         m, S, L = unpack(t)
-        ll, gm, G = _marginal_gradient(y, Cz, obs, m, S + np.diag(floor), reml)
+        ll, gm, G = _marginal_gradient(groups, m, S + np.diag(floor), reml)
         return -ll, -np.concatenate([gm * sd, (2 * D @ G @ D @ L)[tri]])
 
-    start = _marginal_log_likelihood(y, Cz, obs, mean, cov, reml)
+    start = _marginal_log_likelihood(groups, mean, cov, reml)
     try:
         L0 = np.linalg.cholesky(cov / np.outer(sd, sd))
         res = minimize(objective, np.concatenate([mean / sd, L0[tri]]), jac=True, method="BFGS",
@@ -318,7 +328,7 @@ def _polish(y, Cz, obs, mean, cov, floor, reml: bool = True):
         return mean, cov, False, "its direct maximisation failed"
     m, S, _ = unpack(res.x)
     S = 0.5 * (S + S.T) + np.diag(floor)
-    ll = _marginal_log_likelihood(y, Cz, obs, m, S, reml)
+    ll = _marginal_log_likelihood(groups, m, S, reml)
     if not (np.isfinite(ll) and ll >= start):
         return mean, cov, False, "its direct maximisation did not improve on it"
     ok = bool(np.max(np.abs(res.jac)) < _POLISH_GTOL * 10)
@@ -366,8 +376,9 @@ def fit_population(estimates, covariances, names=None, log=None, max_iter: int =
     if start is not None:
         mean, cov = np.array(start[0], dtype=np.float64), np.array(start[1], dtype=np.float64)
     step = _EMStep(A, b, floor, reml)
+    groups = _patterns(y, Cz, obs)
     converged, it = False, 0
-    loglik = _marginal_log_likelihood(y, Cz, obs, mean, cov, reml)
+    loglik = _marginal_log_likelihood(groups, mean, cov, reml)
     while it < max_iter:
         # SQUAREM (Varadhan & Roland 2008): two EM steps, an extrapolation along them, one
         # more EM step from there; kept only where the marginal likelihood does not fall
@@ -387,10 +398,10 @@ def fit_population(estimates, covariances, names=None, log=None, max_iter: int =
                 if np.all(np.linalg.eigvalsh(ce) > 0):
                     me, ce = step(me, ce)
                     it += 1
-                    ll_e = _marginal_log_likelihood(y, Cz, obs, me, ce, reml)
-                    ll_2 = _marginal_log_likelihood(y, Cz, obs, m2, c2, reml)
+                    ll_e = _marginal_log_likelihood(groups, me, ce, reml)
+                    ll_2 = _marginal_log_likelihood(groups, m2, c2, reml)
                     best_m, best_c, best_ll = (me, ce, ll_e) if ll_e >= ll_2 else (m2, c2, ll_2)
-        new_loglik = best_ll if best_ll is not None else _marginal_log_likelihood(y, Cz, obs, best_m, best_c, reml)
+        new_loglik = best_ll if best_ll is not None else _marginal_log_likelihood(groups, best_m, best_c, reml)
         sd = np.sqrt(np.diag(best_c))
         change = max(np.max(np.abs(best_m - mean) / sd), np.max(np.abs(best_c - cov) / np.outer(sd, sd)))
         mean, cov = best_m, best_c
@@ -402,10 +413,10 @@ def fit_population(estimates, covariances, names=None, log=None, max_iter: int =
     if not converged or _near_singular(cov):
         # the EM crawls towards a singular covariance: its steps (and its likelihood's) become
         # small before it is there, so its stopping rule is no proof of the maximum there
-        mean, cov, converged, method = _polish(y, Cz, obs, mean, cov, floor, reml)
+        mean, cov, converged, method = _polish(groups, mean, cov, floor, reml)
     complete = int(np.sum(np.all(obs, axis=1)))
     return Population(names, log, mean, cov, int(np.sum(obs.any(axis=1))), complete, it, converged,
-                      _marginal_log_likelihood(y, Cz, obs, mean, cov, reml), method)
+                      _marginal_log_likelihood(groups, mean, cov, reml), method)
 
 
 def posteriors(population: Population, estimates, covariances, borrow_all=False) -> Posteriors:
