@@ -29,6 +29,7 @@ from pathlib import Path
 
 from . import paths
 from .runtime.atomic import write_bytes
+from .runtime.locks import entry_lock
 from .errors import NOT_TEXT_NAME, ModelFileError, UserError
 from .symbolic.spec import ModelSpec, Parameter, read_model, read_toml
 
@@ -337,25 +338,47 @@ def _build_facts(spec: ModelSpec, path: Path):
 
 def _derive_cached(spec: ModelSpec):
     """The derivation of ``spec``: from memory, the disk cache (keyed by content; the law
-    file it names is set to ``spec``'s) or derived and written there."""
-    from .symbolic.derive import derive
-
+    file it names is set to ``spec``'s) or derived and written there, by one process at a
+    time (:func:`~modelgen.runtime.locks.entry_lock`: a second process deriving the same
+    entry waits for the first and reads its entry)."""
     path = cache_path(spec)
     key = _memory_key(path, spec)
     if key in _MEMORY:
         return _MEMORY[key]
+    if key in _REFUSED:
+        raise _REFUSED[key].with_traceback(None)
     symbolic = _read_cached(path, spec)
-    if symbolic is not None:
-        symbolic.friction_law.source = str(spec.law.path)
-    else:
-        symbolic = derive(spec)
-        try:
-            write_bytes(path, pickle.dumps(symbolic, protocol=pickle.HIGHEST_PROTOCOL), fsync=False)
-        except OSError:
-            pass  # an unwritable cache only costs time
-        _MEMORY[key] = symbolic
-        if not facts_path(spec).is_file():       # the law's facts are built with the derivation
-            law_facts(spec)
+    if symbolic is None:
+        with entry_lock(path):                   # another process deriving it: wait, then read its entry
+            symbolic = _read_cached(path, spec)
+            if symbolic is None:
+                return _derive_and_store(spec, path, key)
+    symbolic.friction_law.source = str(spec.law.path)
     _MEMORY[key] = symbolic
+    return symbolic
+
+
+#: memory key -> the ModelFileError of a derivation that refused the model (deterministic in the
+#: files and names the key holds; a load and a command on the same refused file derived it twice)
+_REFUSED: dict[str, ModelFileError] = {}
+
+
+def _derive_and_store(spec: ModelSpec, path: Path, key: str):
+    """Derive ``spec``, write the entry at ``path`` and the law's facts beside it (under the
+    entry's lock, :func:`_derive_cached`); a refusal is remembered in this process."""
+    from .symbolic.derive import derive
+
+    try:
+        symbolic = derive(spec)
+    except ModelFileError as exc:
+        _REFUSED[key] = exc
+        raise
+    try:
+        write_bytes(path, pickle.dumps(symbolic, protocol=pickle.HIGHEST_PROTOCOL), fsync=False)
+    except OSError:
+        pass  # an unwritable cache only costs time
+    _MEMORY[key] = symbolic
+    if not facts_path(spec).is_file():       # the law's facts are built with the derivation
+        law_facts(spec)
     return symbolic
 

@@ -13,6 +13,10 @@ never loaded; so is one that fails to load or lacks an entry point (:func:`load_
 The compiler is ``$CC`` (default ``cc``); OpenMP is used when the compiler accepts
 ``-fopenmp`` and silently dropped otherwise.
 
+One process at a time builds a library or object (:func:`~modelgen.runtime.locks.entry_lock`):
+two processes that need the same one at once (two pytest-xdist workers, a study's worker
+processes) compiled it twice; the second now waits for the first and loads its file.
+
 A source every model library links (the eigen kernel ``csrc/mg_eig.c``) is passed as
 ``shared``: it is compiled once into a cached object file (``<name>-<hash>.o``, keyed and
 recorded like a library) and linked into each library, instead of being compiled again
@@ -44,6 +48,7 @@ from pathlib import Path
 
 from .. import paths
 from ..runtime.atomic import atomic_path, write_text
+from ..runtime.locks import entry_lock
 from ..errors import BuildError
 
 BASE_FLAGS = ("-O2", "-fPIC", "-shared", "-fno-math-errno", "-std=c99", "-D_DEFAULT_SOURCE")
@@ -165,7 +170,7 @@ def _build_now(name: str, sources, include, shared) -> Path:
     for flags in (BASE_FLAGS + OPENMP_FLAGS, BASE_FLAGS):
         target = library_path(name, sources + shared, flags, include)
         try:
-            with _target_lock(target):
+            with _target_lock(target), entry_lock(target):
                 if _cached(target):
                     return target
                 objects = [_object(source, include, flags) for source in shared]
@@ -191,7 +196,7 @@ def _object(source: Path, include: list[Path], flags: tuple[str, ...]) -> Path:
     """The cached object file of one shared ``source``, compiled with a library's ``flags``."""
     flags = (*(f for f in flags if f != "-shared"), "-c")
     target = library_path(source.stem, [source], flags, include, suffix=".o")
-    with _target_lock(target):
+    with _target_lock(target), entry_lock(target):
         if not _cached(target):
             _compile([source], include, flags, target, libs=())
     return target
@@ -210,7 +215,9 @@ def _key(name: str, sources, include, shared) -> tuple:
 
 def _target_lock(target: Path) -> threading.Lock:
     """One lock per cache file: two threads of this process never compile the same file at
-    once (processes need no lock: each compiles to its own temporary file)."""
+    once. Between processes :func:`~modelgen.runtime.locks.entry_lock` does the same (each
+    compiles to its own temporary file, so none needs it to stay whole: the second one only
+    waits instead of compiling the same library again)."""
     with _LOCK:
         return _TARGET_LOCKS.setdefault(target, threading.Lock())
 
