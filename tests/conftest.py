@@ -15,6 +15,11 @@
   ``python -m modelgen`` process a test starts compiles the package from source, and every
   pytest-xdist worker of every session rewrites the asserts of every test module again
   (5-6 s of CPU per worker at collection, against 1-2 s reading the cached ones).
+* On a fresh clone (no bytecode caches yet) the pytest-xdist workers share that work
+  (:func:`pytest_configure`): each rewrites its half of the test modules and compiles its
+  half of the package and the test helpers, before collecting, instead of both doing all of
+  it at the same moment. Measured: one process collecting the suite, 11.4 s of CPU with no
+  caches against 5.5 s with them.
 * Under pytest-xdist each worker process (and every command it starts) lets BLAS and OpenMP
   use its share of the CPUs, ``cpu_count // workers`` threads (at least 1), not every CPU:
   two workers on two cores each ran OpenBLAS and the C kernels' OpenMP with two threads,
@@ -26,6 +31,7 @@
 import math
 import os
 import sys
+from pathlib import Path
 
 import pytest
 from hypothesis import settings
@@ -51,6 +57,56 @@ def _share_of_the_cpus() -> None:
 
 
 _share_of_the_cpus()
+
+def _share(files: list[Path], index: int, count: int) -> list[Path]:
+    """Worker ``index``'s part of ``files``: dealt out largest first, so the parts are of one size."""
+    return sorted(files, key=lambda f: (-f.stat().st_size, f.name))[index::count]
+
+
+def _rewrite_test_modules(config, files: list[Path]) -> None:
+    """Write pytest's assertion-rewritten bytecode of the test modules ``files`` that have
+    none (what collection would write; it then reads these). A pytest without these
+    internals, or a file that does not rewrite, is left to collection."""
+    try:
+        from _pytest.assertion import assertstate_key
+        from _pytest.assertion import rewrite
+    except ImportError:
+        return
+    state = config.stash.get(assertstate_key, None)
+    for source in files:
+        pyc = rewrite.get_cache_dir(source) / (source.name[:-3] + rewrite.PYC_TAIL)
+        try:
+            if rewrite._read_pyc(source, pyc) is not None or not rewrite.try_makedirs(pyc.parent):
+                continue
+            source_hash, code = rewrite._rewrite_test(source, config)
+            rewrite._write_pyc(state, code, source_hash, pyc)
+        except Exception:  # noqa: BLE001 - collection rewrites it (and reports its errors)
+            continue
+
+
+def pytest_configure(config):
+    """Under pytest-xdist, this worker's share of the bytecode caches (module docstring)."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    count = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "0") or 0)
+    if not worker.startswith("gw") or count < 2 or sys.dont_write_bytecode:
+        return
+    import compileall
+
+    index = int(worker[2:]) % count
+    tests = Path(__file__).resolve().parent
+    _rewrite_test_modules(config, _share(list(tests.glob("test_*.py")), index, count))
+    package = Path(modelgen_path()).parent
+    others = [f for f in tests.glob("*.py") if not f.name.startswith("test_")] + list(package.rglob("*.py"))
+    for source in _share(others, index, count):
+        compileall.compile_file(str(source), quiet=2)
+
+
+def modelgen_path() -> str:
+    """The package's ``__init__.py`` (found without importing it: nothing of it is loaded yet)."""
+    import importlib.util
+
+    return importlib.util.find_spec("modelgen").origin
+
 
 settings.register_profile("ci", derandomize=True, print_blob=True)
 if os.environ.get("CI"):
