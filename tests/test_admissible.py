@@ -175,10 +175,12 @@ def test_on_the_laws_own_data_the_verdict_is_adequate(monkeypatch):
 def test_short_stops_whose_smoothing_is_biased_are_rejected_not_fitted_wrongly(monkeypatch):
     """10-s stops: the TV smoothing at its default weight leaves structure in raw - smoothed
     (lag-1 correlation 0.5-0.9), so every application is rejected with that reason. With the
-    check switched off the same fits come out ok (three of four: the fourth's correction does not
-    settle); uncorrected they were 10-15 standard errors
-    from the truth, the correction for the smoothers' own bias (6-11 standard errors in every
-    fit) leaves them within 1.6 (modelgen/identify/smoothing_bias.py)."""
+    check switched off three of four equation-error fits come out ok; uncorrected they were 10-15
+    standard errors from the truth, the correction for the smoothers' own bias (6-11 standard
+    errors in every fit) leaves them within 1.6 (modelgen/identify/smoothing_bias.py). The
+    fourth's correction does not settle, so it is fitted by output error, which starts on a grid
+    fine enough for the law (it overflowed at its start on the 0.1-s grid before): within 2.9
+    standard errors of the truth (epsilon; 1.3 or less for alpha, beta, gamma)."""
     from modelgen.identify import equation_error
     from modelgen.uq import adequacy as verdicts
 
@@ -192,12 +194,14 @@ def test_short_stops_whose_smoothing_is_biased_are_rejected_not_fitted_wrongly(m
     fits, _, truth = _own_data_records(10.0)
     # the correction's remaining error read as the whole tail of its iteration: one of the
     # four (alpha 0.63 standard errors left, 0.45 by the first term alone) does not settle
-    ok = [(i, f) for i, f in enumerate(fits) if f.status == "ok"]
-    assert len(ok) == 3 and all("does not settle" in f.reason for f in fits if f.status != "ok")
-    worst = [max(abs(f.params[k] - truth[k][i]) / (abs(f.params[k]) * f.diagnostics[f"rel_se_{k}"]) for k in f.params)
-             for i, f in ok]
+    assert all(f.status == "ok" for f in fits), [f.reason for f in fits]
+    ok = [(i, f) for i, f in enumerate(fits) if f.strategy == "equation-error"]
+    assert len(ok) == 3 and [f.strategy for f in fits].count("output-error") == 1
+    worst = [max(abs(_z(f, truth, i, k)) for k in f.params) for i, f in ok]
     assert max(worst) < 2.5, worst
     assert all(max(abs(f.diagnostics[f"smoothing_bias_{k}"]) for k in f.params) > 5.0 for _, f in ok)
+    (i, oe), = [(i, f) for i, f in enumerate(fits) if f.strategy == "output-error"]
+    assert max(abs(_z(oe, truth, i, k)) for k in oe.params) < 3.5
 
 
 def _z(fit, truth, i, k):

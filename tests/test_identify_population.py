@@ -181,9 +181,10 @@ def test_share_sd_includes_the_population_uncertainty_and_is_calibrated():
         assert share0["sd_population"] == 0.0
     rms, rms_known = np.sqrt(np.mean(np.square(with_pop))), np.sqrt(np.mean(np.square(known)))
     # 25 applications: the population is uncertain and moves every application together;
-    # taken as known, the sd is far too small
+    # taken as known, the sd is too small (RMS z 1.46 with the REML covariance; the ML one,
+    # biased low by about 1/n of the spread, gave more than 1.6)
     assert 0.7 < rms < 1.35, rms
-    assert rms_known > 1.6, rms_known
+    assert rms_known > 1.35, rms_known
 
 
 def test_share_given_data_removes_the_draws_noise():
