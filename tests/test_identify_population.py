@@ -539,28 +539,33 @@ def test_an_inadmissible_application_enters_with_what_it_determines_and_stays_fl
     np.testing.assert_allclose(np.log(records[k].posterior["params"]), muk, atol=2e-3)
 
 
-def test_an_inadmissible_application_contributes_to_p_stable_given_data(monkeypatch):
-    # P(stable | data) over every application: the inadmissible one by its posterior (under
-    # the 20 population replicates); stable where b < 3.2
+def _stability_with_b_below(records, monkeypatch, limit=3.2):
+    """The pooled P(stable | data) of ``records`` for a toy evaluator stable where b < limit
+    (max Re = b - limit), 4000 draws: (entry, columns) of ``stability_probabilities``."""
     from types import SimpleNamespace
 
     from modelgen.uq import checks
     from modelgen.uq.pooled import stability_probabilities
 
-    records, y, se = _inadmissible_procedure()
-    pool_records(records, ("a", "b"), bounds={"a": (0.0, np.inf), "b": (0.0, np.inf)})
-
     class Evaluator:
         @staticmethod
         def max_real(params):
-            return np.asarray(params["b"], dtype=np.float64) - 3.2
+            return np.asarray(params["b"], dtype=np.float64) - limit
 
     n = len(records)
-    nominal = np.array([r.params["b"] - 3.2 for r in records])
-    ms = SimpleNamespace(records=records, nominal=nominal, prepared=None, parameter_names=("a", "b"),
-                         summary={}, evaluator=Evaluator(), model="m")
+    ms = SimpleNamespace(records=records, nominal=np.array([r.params["b"] - limit for r in records]), prepared=None,
+                         parameter_names=("a", "b"), summary={}, evaluator=Evaluator(), model="m")
     monkeypatch.setattr(checks, "_unit_factors", lambda ms, s: np.ones((n, 2)))
-    entry, columns = stability_probabilities(ms, np.ones(n), (3,), 4000)
+    return stability_probabilities(ms, np.ones(n), (3,), 4000)
+
+
+def test_an_inadmissible_application_contributes_to_p_stable_given_data(monkeypatch):
+    # P(stable | data) over every application: the inadmissible one by its posterior (under
+    # the 20 population replicates); stable where b < 3.2
+    records, y, se = _inadmissible_procedure()
+    pool_records(records, ("a", "b"), bounds={"a": (0.0, np.inf), "b": (0.0, np.inf)})
+    n = len(records)
+    entry, columns = _stability_with_b_below(records, monkeypatch)
     ps = entry["p_stable"]
     assert ps["n_applications"] == n and ps["n_with_posterior"] == n
     p0 = columns["p_stable_given_data"][0]
@@ -601,27 +606,15 @@ def test_the_borrowing_applications_selection_widens_the_share_sd(monkeypatch):
     # the population, the borrowing ones too, which their own data selected alike (with the
     # model-error process on both groups' P(stable | data) sat 2.4-2.5 of that sd above the
     # truth as measured); now their outcomes are fully correlated within each group
-    from types import SimpleNamespace
-
     from modelgen.identify.population import share_given_data
-    from modelgen.uq import checks
-    from modelgen.uq.pooled import selection_variance, stability_probabilities
+    from modelgen.uq.pooled import selection_variance
 
     records, y, se = _inadmissible_procedure()
     for i in (1, 2, 3):
         records[i].status, records[i].params = "inadmissible", {"a": records[i].params["a"], "b": -41.0}
     pool_records(records, ("a", "b"), bounds={"a": (0.0, np.inf), "b": (0.0, np.inf)})
-
-    class Evaluator:
-        @staticmethod
-        def max_real(params):
-            return np.asarray(params["b"], dtype=np.float64) - 3.2
-
     n = len(records)
-    ms = SimpleNamespace(records=records, nominal=np.array([r.params["b"] - 3.2 for r in records]), prepared=None,
-                         parameter_names=("a", "b"), summary={}, evaluator=Evaluator(), model="m")
-    monkeypatch.setattr(checks, "_unit_factors", lambda ms, s: np.ones((n, 2)))
-    entry, columns = stability_probabilities(ms, np.ones(n), (3,), 4000)
+    entry, columns = _stability_with_b_below(records, monkeypatch)
     ps = entry["p_stable"]
     p = columns["p_stable_given_data"]
     s4 = np.sqrt(p[:4] * (1 - p[:4]))
