@@ -35,6 +35,7 @@ keeps its noise-only covariance (docs/identification.md, *Standard errors*).
 from __future__ import annotations
 
 import numpy as np
+from numpy.polynomial.legendre import legvander
 
 from .covariance import sensitivity
 
@@ -53,12 +54,7 @@ def _legendre(times: np.ndarray, degree: int) -> np.ndarray:
     t = np.asarray(times, dtype=np.float64)
     span = float(t[-1] - t[0]) if t.size > 1 else 0.0
     x = 2.0 * (t - t[0]) / span - 1.0 if span > 0 else np.zeros(t.size)
-    out = np.empty((x.size, degree))
-    p0, p1 = np.ones_like(x), x
-    for q in range(1, degree + 1):
-        out[:, q - 1] = p1
-        p0, p1 = p1, ((2 * q + 1) * x * p1 - q * p0) / (q + 1)
-    return out
+    return legvander(x, degree)[:, 1:]
 
 
 def _low_frequency_level(x: np.ndarray) -> float:
