@@ -165,12 +165,10 @@ def _posterior(A, b, mean, cov):
     return mu, V
 
 
-def _weights(A, cov):
-    """``W_i = P_iᵀ (P_i S P_iᵀ + C_i)⁻¹ P_i`` (n, p, p) from the information ``A_i``:
-    ``A_i (I + S A_i)⁻¹`` (the precision of application i's estimate about the population
-    mean; the generalised least-squares weight of the mean)."""
-    p = cov.shape[0]
-    G = np.eye(p)[None] + np.einsum("kij,jl->kil", A, cov)          # I + A_i S
+def _weights(A, G):
+    """``W_i = P_iᵀ (P_i S P_iᵀ + C_i)⁻¹ P_i`` (n, p, p) from the information ``A_i`` and
+    ``G_i = I + A_i S``: ``A_i (I + S A_i)⁻¹`` (the precision of application i's estimate
+    about the population mean; the generalised least-squares weight of the mean)."""
     W = np.linalg.solve(G, A)                                        # (I + A S)⁻¹ A = A (I + S A)⁻¹
     return 0.5 * (W + W.transpose(0, 2, 1))
 
@@ -194,9 +192,8 @@ class _EMStep:
     def __call__(self, mean, cov):
         n, p = self.b.shape
         if self.reml:
-            W = _weights(self.A, cov)
-            Vm = np.linalg.inv(W.sum(axis=0))
-            G = np.eye(p)[None] + np.einsum("kij,jl->kil", self.A, cov)
+            G = np.eye(p)[None] + np.einsum("kij,jl->kil", self.A, cov)     # I + A_i S
+            Vm = np.linalg.inv(_weights(self.A, G).sum(axis=0))
             mean = Vm @ np.linalg.solve(G, self.b[:, :, None])[:, :, 0].sum(axis=0)
         mu, V = _posterior(self.A, self.b, mean, cov)
         new_mean = mean if self.reml else mu.mean(axis=0)

@@ -110,8 +110,8 @@ def _parameter_arrays(records, names, bounds=None):
         c = rec.covariance
         if _judged(rec):
             judged[i] = _outside_bounds(rec, names, bounds)
-        elif rec.status == "non-identifiable" and _beyond(rec, names, bounds):
-            judged[i] = _beyond(rec, names, bounds)
+        elif rec.status == "non-identifiable" and (beyond := _beyond(rec, names, bounds)):
+            judged[i] = beyond
         usable_cov = c is not None and np.shape(c) == (p, p)
         if usable_cov and (_enters(rec) or (i in judged and len(judged[i]) < p)):
             keep = np.array([i not in judged or k not in judged[i] for k in names])
@@ -721,10 +721,11 @@ def selection_variance(p: np.ndarray, groups: np.ndarray) -> float:
     are calibrated, z +0.1); their correlation is taken as 1, the bound (not chosen on
     seeds), since none of it can be estimated from the data."""
     p = np.asarray(p, dtype=np.float64)
+    groups = np.asarray(groups, dtype=object)
     sigma = np.sqrt(np.clip(p * (1.0 - p), 0.0, None))
     total = 0.0
-    for g in set(np.asarray(groups, dtype=object).tolist()) - {""}:
-        m = (np.asarray(groups, dtype=object) == g) & np.isfinite(sigma)
+    for g in set(groups.tolist()) - {""}:
+        m = (groups == g) & np.isfinite(sigma)
         total += float(np.sum(sigma[m]) ** 2 - np.sum(sigma[m] ** 2))
     return total
 
