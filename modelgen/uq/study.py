@@ -703,11 +703,17 @@ def _decomposition_sentence(decomposition: dict | None, plain_label: str, rich_l
     return sentence(decomposition, plain_label, rich_label) if decomposition else ""
 
 
+def _most_detailed(summaries: dict) -> str:
+    """The model whose friction law has the most states; of several, the name that sorts
+    first (never the order of ``--models``)."""
+    return max(sorted(summaries), key=lambda k: summaries[k]["friction_law_states"])
+
+
 def _headline(summaries: dict, decomposition: dict | None = None) -> str:
     """One sentence for the reader: the result of the most detailed friction model (and, when
     a constant law is beside it, which part of the difference is the definition of mu); of
     several with as many states, the name that sorts first (not the order of ``--models``)."""
-    name = max(sorted(summaries), key=lambda k: summaries[k]["friction_law_states"])
+    name = _most_detailed(summaries)
     r = summaries[name]
     p, ci = r["p_stable"], r["sampling"]
     warning = " ".join(s["adequacy"]["sentence"] for s in summaries.values()
@@ -760,7 +766,7 @@ def _operating_point(choice: str, scales: dict) -> dict:
 def _headline_sweep(summaries: dict) -> dict | None:
     """The time-scale sweep of the most detailed friction model (``results.MODEL.time_scale_sweep``;
     of several, the name that sorts first)."""
-    name = max(sorted(summaries), key=lambda k: summaries[k]["friction_law_states"])
+    name = _most_detailed(summaries)
     sweep = summaries[name].get("time_scale_sweep")
     return {"model": name, **sweep} if sweep else None
 
