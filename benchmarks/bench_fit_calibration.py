@@ -251,10 +251,14 @@ def print_process(cells) -> None:
     print("|---|---|---|---|---|---|---|")
     for c in rows:
         cols = _against_columns(c, process=True)
-        ratio = np.nanmedian(c.se_process / c.se, axis=0)
         sd, cov = c.sd_z("measured", process=True), c.coverage("measured", process=True)
         print(f"| {c.law} | {c.strategy} | {c.generator} | {cols[0]} | {cols[1]} | "
-              + " ".join(f"{n} {r:.2f}" for n, r in zip(c.names, ratio)) + f" | {verdict(sd, cov)} |", flush=True)
+              f"{_se_ratios(c, c.se_process)} | {verdict(sd, cov)} |", flush=True)
+
+
+def _se_ratios(c, se) -> str:
+    """Per parameter the median ratio of the standard errors ``se`` to the noise-only ones."""
+    return " ".join(f"{n} {r:.2f}" for n, r in zip(c.names, np.nanmedian(se / c.se, axis=0)))
 
 
 def _sd_cov(c, against: str, **which) -> str:
@@ -280,11 +284,10 @@ def print_estimated(cells) -> None:
     for c in rows:
         against = "measured" if c.generator in AS_MEASURED else "truth"
         known = _sd_cov(c, against, process=True) if c.se_process is not None else "-"
-        ratio = np.nanmedian(c.se_estimated / c.se, axis=0)
         sd, cov = c.sd_z(against, estimated=True), c.coverage(against, estimated=True)
         print(f"| {c.law} | {c.strategy} | {c.generator} | {against} | {_sd_cov(c, against)} | "
-              f"{_sd_cov(c, against, estimated=True)} | {known} | "
-              + " ".join(f"{n} {r:.2f}" for n, r in zip(c.names, ratio)) + f" | {verdict(sd, cov)} |", flush=True)
+              f"{_sd_cov(c, against, estimated=True)} | {known} | {_se_ratios(c, c.se_estimated)} | "
+              f"{verdict(sd, cov)} |", flush=True)
 
 
 def print_symmetric(cells) -> None:
