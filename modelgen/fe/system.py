@@ -31,6 +31,7 @@ each one once (:mod:`modelgen.fe.reduce`).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +39,7 @@ import scipy.sparse as sp
 
 from ..errors import ModelFileError
 from ..identify import admissible
+from ..runtime.wording import count
 from .law import LinearisedLaw
 from .matrices import read_matrix, symmetry_defect
 from .scalars import ScalarFunctions
@@ -563,8 +565,6 @@ def decoupled_note(dofs, matrices) -> dict | None:
     with the first DOF's own oscillator ``m λ² + d λ + k = 0`` at the parameter set of
     ``matrices`` (``(M, D, K)``, each a list whose first entry is that set's sparse matrix, as
     an evaluator's ``matrices`` returns them); None when no DOF is decoupled."""
-    import math
-
     dofs = [int(i) for i in np.asarray(dofs).ravel()]
     if not dofs:
         return None
@@ -573,9 +573,8 @@ def decoupled_note(dofs, matrices) -> dict | None:
     lam = np.roots([m, d, k])
     lam = lam[np.argmax(lam.imag)]
     sign, hz = "+-"[int(lam.imag < 0)], abs(lam.imag) / (2 * math.pi)
-    many = len(dofs) != 1
-    sentence = (f"{len(dofs)} DOF{'s' if many else ''} with mass (first: DOF {i + 1}, 1-based) "
-                f"{'are' if many else 'is'} decoupled (row and column hold only the diagonal in every "
+    sentence = (f"{count(len(dofs), 'DOF', thousands=False)} with mass (first: DOF {i + 1}, 1-based) "
+                f"{'is' if len(dofs) == 1 else 'are'} decoupled (row and column hold only the diagonal in every "
                 f"matrix of M, D and K): each adds an oscillator's eigenvalues of its own (DOF {i + 1}: λ = "
                 f"{lam.real + 0.0:.6g} {sign} {abs(lam.imag):.6g}i, {hz:.6g} Hz); "
                 "constraint rows left in with a unit diagonal? remove those DOFs (a DOF without mass adds no "
