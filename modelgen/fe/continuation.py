@@ -163,7 +163,7 @@ def _affine(r, candidates, terms, coef, rows, region, scale, outside, X, Xi, C, 
     re_lo, _, im_lo, im_hi = region
     var = np.flatnonzero(np.ptp(coef[:, candidates], axis=1) > 0)
     left = Xi[:, rows]
-    E = np.array([left @ ((terms[k] / scale[rows, None] * scale[None, :]) @ X) for k in var])
+    E = _term_basis(terms, var, left, scale[rows], scale, X)
     if var.size:
         distance = np.max([re_lo - outside.real, im_lo - outside.imag, outside.imag - im_hi], axis=0)
         reach = np.abs(E[:, nt:, :]).sum(axis=2) / distance  # (n_var, |U|)
@@ -172,11 +172,7 @@ def _affine(r, candidates, terms, coef, rows, region, scale, outside, X, Xi, C, 
         ratio = np.zeros(candidates.size)
     nearest = np.argsort(ratio, kind="stable")[:group]
     idx = candidates[nearest[ratio[nearest] < ADMISSIBLE]]
-    B = np.repeat(C[None], idx.size, axis=0)
-    if var.size and idx.size:
-        dc = (coef[var][:, idx] - coef[var][:, [r]]).T  # (n, n_var)
-        B += (dc @ E.reshape(var.size, -1)).reshape(B.shape)
-    return idx, B
+    return idx, _shifted(C, coef[var], E, idx, r)
 
 
 def _generic(A, r, candidates, rows, scale, X, Xi, C, group):
@@ -205,18 +201,29 @@ def _low_rank(r, candidates, terms, coef, factors, rows, scale, X, Xi, C, group)
     sel = np.append(idx, r)
     left = np.ascontiguousarray(Xi[:, rows])
     row_scale = scale[rows]
-    B = np.repeat(C[None], idx.size, axis=0)
     var = np.flatnonzero(np.ptp(coef[which][:, sel], axis=1) > 0)
-    if var.size:
-        E = np.array([left @ ((terms[j] / row_scale[:, None] * scale[None, :]) @ X) for j in var])
-        dc = (coef[which[var]][:, idx] - coef[which[var]][:, [r]]).T  # (n, n_var)
-        B += (dc @ E.reshape(var.size, -1)).reshape(B.shape)
+    B = _shifted(C, coef[which[var]], _term_basis(terms, var, left, row_scale, scale, X), idx, r)
     L = left @ (U[sel] / row_scale[None, :, None])  # (n + 1, m, p)
     R = (V[sel] * scale[None, None, :]) @ X  # (n + 1, p, m)
     low = L @ R
     B += low[:-1]
     B -= low[-1]
     return idx, B
+
+
+def _term_basis(terms, var, left, row_scale, scale, X) -> np.ndarray:
+    """``E_k = X^{-1}[:, rows] (D^{-1} terms_k D) X`` (``left`` = ``X^{-1}[:, rows]``, ``D`` the
+    balancing ``scale``, ``row_scale`` its rows) of the varying terms ``var``: (n_var, m, m)."""
+    return np.array([left @ ((terms[k] / row_scale[:, None] * scale[None, :]) @ X) for k in var])
+
+
+def _shifted(C, coef_var, E, idx, r) -> np.ndarray:
+    """``B_s = C + sum_k (coef_var[k, s] - coef_var[k, r]) E_k`` of the sets ``idx``: (n, m, m)."""
+    B = np.repeat(C[None], idx.size, axis=0)
+    if E.size and idx.size:
+        dc = (coef_var[:, idx] - coef_var[:, [r]]).T  # (n, n_var)
+        B += (dc @ E.reshape(E.shape[0], -1)).reshape(B.shape)
+    return B
 
 
 def _reference(Ar: np.ndarray, region):
