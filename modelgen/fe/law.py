@@ -49,6 +49,11 @@ class LawPoint:
     c_u: np.ndarray
     ok: np.ndarray
 
+    def taken(self, rows: np.ndarray) -> LawPoint:
+        """The law at the sets ``rows`` (indices into the N sets)."""
+        return LawPoint(self.states[:, rows], self.coefficient[rows], self.A[rows], self.B[rows], self.c_s[rows],
+                        self.c_u[rows], self.ok[rows])
+
 
 class LinearisedLaw:
     """Numeric steady state and linearisation of one friction law (see module doc).

@@ -610,7 +610,7 @@ class ReducedEvaluator(MatrixEvaluator):
         blocks = [sequence[start:start + size] for start in range(0, n, size)]
 
         def chunk(rows):
-            return self._chunk(P[:, rows], region, None if at is None else (_taken(at[0], rows), at[1][:, rows]))
+            return self._chunk(P[:, rows], region, None if at is None else (at[0].taken(rows), at[1][:, rows]))
 
         self._counts = []
         with blas_threads(self.blas_threads):
@@ -759,15 +759,6 @@ class ReducedEvaluator(MatrixEvaluator):
         region = resolve_region(region, self.region)
         return [lam if np.isnan(lam.real).any() else lam[in_region(lam, open_right(region))]
                 for lam in self.all_eigenvalues(params, progress, region=region)]
-
-
-def _taken(op, rows: np.ndarray):
-    """The operating point ``op`` of the sets ``rows`` (indices into its N sets)."""
-    law = op.law
-    if law is not None:
-        law = type(law)(law.states[:, rows], law.coefficient[rows], law.A[rows], law.B[rows], law.c_s[rows],
-                        law.c_u[rows], law.ok[rows])
-    return type(op)(op.mu[rows], op.contact[:, rows], law, op.valid[rows], op.reason[rows])
 
 
 def _advanced(part: list, progress) -> list:

@@ -92,6 +92,11 @@ class OperatingPoint:
     valid: np.ndarray
     reason: np.ndarray
 
+    def taken(self, rows: np.ndarray) -> OperatingPoint:
+        """The operating point of the sets ``rows`` (indices into the N sets)."""
+        return OperatingPoint(self.mu[rows], self.contact[:, rows], None if self.law is None else self.law.taken(rows),
+                              self.valid[rows], self.reason[rows])
+
 
 class MatrixSystem:
     """A matrix model's matrices, read and checked, and its parametric augmented QEP."""
