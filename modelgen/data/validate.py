@@ -613,9 +613,9 @@ def prepare_application(arrays: dict, first_row, options: ReadOptions | None = N
     opts = options or ReadOptions()
     time, force = arrays["time"], arrays["normal_force"]
     n = time.size
-    prep = Preparation(n_rows=n, stop=n, absent=tuple(absent))
     if n < MIN_SAMPLES:
         return too_short(n, time, absent)
+    prep = Preparation(n_rows=n, stop=n, absent=tuple(absent))
     phase = _phase(prep, force, opts)
     if isinstance(phase, str):
         return prep.fail([phase], _rate(sampling_step(time)))
