@@ -593,8 +593,9 @@ class _Derivation:
             values = {s: sp.Float(v) for s, v in self.steady_defaults.items()}
         values.update(self.at_defaults)
         value = _number(self.coefficient.subs(self.sub_eq), values)
-        if _violated(self.validity, values):
-            self._diverging_coefficient(values, value)
+        violated = _violated(self.validity, values)
+        if violated:
+            self._diverging_coefficient(values, value, violated)
             return
         lo, hi = self.law.fit.ranges.get(COEFFICIENT_KEY, COEFFICIENT_RANGE)
         if value is None or (not _bad(value) and lo <= value.real <= hi):
@@ -605,7 +606,7 @@ class _Derivation:
                     f"the steady coefficient of friction is {shown} {where}, outside [{lo:g}, {hi:g}] where a "
                     "coefficient of friction lies")
 
-    def _diverging_coefficient(self, values: dict, value) -> None:
+    def _diverging_coefficient(self, values: dict, value, violated: list[str]) -> None:
         """Refuse at load a closed-form steady state at the defaults that violates only
         conditions on the steady-state unknowns while the coefficient of friction is not finite
         there: it is not a steady state but the limit where the coefficient diverges. A
@@ -613,7 +614,8 @@ class _Derivation:
         steady force ``x2 = A/(B + C*log(0)) = 0``: the model loaded, every evaluation at the
         defaults said "contact open (F_n <= 0)", and the study ran on the mapped law. A
         condition on the parameters alone (``v_belt <= 0``: not sliding) is a real invalid
-        default and stays the evaluators' (NaN with its reason)."""
+        default and stays the evaluators' (NaN with its reason). ``violated``: the reasons of the
+        conditions violated at ``values`` (:func:`_violated`)."""
         if value is None or _bad(value) != "not finite":
             return
         on_parameters = [reason for reason, condition in self.validity
@@ -624,7 +626,7 @@ class _Derivation:
         where = _where_taken(self.spec, self.contact, {str(x) for x in self.law_obj.inputs}, self.sub_eq, values)
         raise _fail((self.where.law, "law.coefficient"),
                     f"the steady coefficient of friction is not finite {where}: no steady state there (the "
-                    f"closed form's limit, {'; '.join(_violated(self.validity, values))}, is where the coefficient "
+                    f"closed form's limit, {'; '.join(violated)}, is where the coefficient "
                     "diverges)")
 
     def _coupling(self) -> dict:
