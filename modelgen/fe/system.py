@@ -340,6 +340,9 @@ class _TermChecks:
         self.mass_diagonals = np.array([system.matrices[system.term_names[k][1]].diagonal()
                                         for k in self.mass_terms]).reshape(len(self.mass_terms), n)
         self.mass_pairs = _off_diagonal_pairs([system.matrices[system.term_names[k][1]] for k in self.mass_terms], n)
+        #: a row of M's coefficients (its bytes) -> :meth:`_worst_minor` there (the check is a pass over
+        #: every entry of M: ~1 ms on M0 per call); emptied beyond 4096 rows
+        self._minors: dict = {}
 
     def at(self, pm: np.ndarray, mu: np.ndarray, j: int, names=None) -> str:
         """``"Omega=1e+200, mu=0.4"``: the parameters (all, or ``names``) of set ``j``."""
@@ -443,8 +446,8 @@ class _TermChecks:
         index, inverse, weights = self.mass_pairs
         if not index[0].size:
             return
-        cache = self.__dict__.setdefault("_minors", {})  # per row of M's coefficients (the check is a pass
-        for u in range(unique.shape[0]):                 # over every entry of M: ~1 ms on M0 per call)
+        cache = self._minors
+        for u in range(unique.shape[0]):
             key = unique[u].tobytes()
             if key not in cache:
                 if len(cache) > 4096:
