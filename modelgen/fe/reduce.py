@@ -574,10 +574,7 @@ class ReducedEvaluator(MatrixEvaluator):
         column ``[M_r^{-1} g; 0]`` times ``V``'s first row ``[c_u N_r, c_u S_r, c_s]`` (the
         coupling in the structure's rows), the identity on the law's rows times the law's rows."""
         d, ns, m = self.d, self.n_states, self.size
-        nK, nD = pre[0].shape[0], pre[1].shape[0]
-        terms = np.zeros((nK + nD, d + ns, m))
-        terms[:nK, :d, :d] = pre[0].reshape(nK, d, d)
-        terms[nK:, :d, d:2 * d] = pre[1].reshape(nD, d, d)
+        terms = _structure_terms(pre, d, d + ns, m)
         U, V = np.zeros((N, d + ns, 1 + ns)), np.zeros((N, 1 + ns, m))
         U[rows, :d, 0] = h
         U[:, d:, 1:] = np.eye(ns)
@@ -688,10 +685,7 @@ class ReducedEvaluator(MatrixEvaluator):
             pre = self._premultiplied(np.ascontiguousarray(key)) if rows.size >= 2 * GROUP else None
             if pre is None:
                 continue
-            nK, nD = pre[0].shape[0], pre[1].shape[0]
-            terms = np.zeros((nK + nD, d, m))
-            terms[:nK, :, :d] = pre[0].reshape(nK, d, d)
-            terms[nK:, :, d:] = pre[1].reshape(nD, d, d)
+            terms = _structure_terms(pre, d, d, m)
             coef = np.concatenate([c[self.slices["K"]][:, rows], c[self.slices["D"]][:, rows]])
             values, stats = region_eigenvalues(A[rows], terms, coef, slice(d, 2 * d), region)
             for i, v in zip(rows, values):
@@ -759,6 +753,18 @@ class ReducedEvaluator(MatrixEvaluator):
         region = resolve_region(region, self.region)
         return [lam if np.isnan(lam.real).any() else lam[in_region(lam, open_right(region))]
                 for lam in self.all_eigenvalues(params, progress, region=region)]
+
+
+def _structure_terms(pre, d: int, n_rows: int, m: int) -> np.ndarray:
+    """The premultiplied K and D terms ``pre`` (:meth:`ReducedEvaluator._premultiplied`) as
+    ``(n_K + n_D, n_rows, m)`` terms of the first-order rows ``d:``: ``M_r^{-1} K_k`` in the
+    first ``d`` rows' displacement columns, ``M_r^{-1} D_k`` in their velocity columns, zero
+    elsewhere (the law's rows below, if any)."""
+    nK, nD = pre[0].shape[0], pre[1].shape[0]
+    terms = np.zeros((nK + nD, n_rows, m))
+    terms[:nK, :d, :d] = pre[0].reshape(nK, d, d)
+    terms[nK:, :d, d:2 * d] = pre[1].reshape(nD, d, d)
+    return terms
 
 
 def _advanced(part: list, progress) -> list:
