@@ -31,6 +31,7 @@ each one once (:mod:`modelgen.fe.reduce`).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +39,7 @@ import scipy.sparse as sp
 
 from ..errors import ModelFileError
 from ..identify import admissible
+from ..runtime.wording import count
 from .law import LinearisedLaw
 from .matrices import read_matrix, symmetry_defect
 from .scalars import ScalarFunctions
@@ -89,6 +91,11 @@ class OperatingPoint:
     law: object
     valid: np.ndarray
     reason: np.ndarray
+
+    def taken(self, rows: np.ndarray) -> OperatingPoint:
+        """The operating point of the sets ``rows`` (indices into the N sets)."""
+        return OperatingPoint(self.mu[rows], self.contact[:, rows], None if self.law is None else self.law.taken(rows),
+                              self.valid[rows], self.reason[rows])
 
 
 class MatrixSystem:
@@ -333,6 +340,9 @@ class _TermChecks:
         self.mass_diagonals = np.array([system.matrices[system.term_names[k][1]].diagonal()
                                         for k in self.mass_terms]).reshape(len(self.mass_terms), n)
         self.mass_pairs = _off_diagonal_pairs([system.matrices[system.term_names[k][1]] for k in self.mass_terms], n)
+        #: a row of M's coefficients (its bytes) -> :meth:`_worst_minor` there (the check is a pass over
+        #: every entry of M: ~1 ms on M0 per call); emptied beyond 4096 rows
+        self._minors: dict = {}
 
     def at(self, pm: np.ndarray, mu: np.ndarray, j: int, names=None) -> str:
         """``"Omega=1e+200, mu=0.4"``: the parameters (all, or ``names``) of set ``j``."""
@@ -436,8 +446,8 @@ class _TermChecks:
         index, inverse, weights = self.mass_pairs
         if not index[0].size:
             return
-        cache = self.__dict__.setdefault("_minors", {})  # per row of M's coefficients (the check is a pass
-        for u in range(unique.shape[0]):                 # over every entry of M: ~1 ms on M0 per call)
+        cache = self._minors
+        for u in range(unique.shape[0]):
             key = unique[u].tobytes()
             if key not in cache:
                 if len(cache) > 4096:
@@ -563,8 +573,6 @@ def decoupled_note(dofs, matrices) -> dict | None:
     with the first DOF's own oscillator ``m λ² + d λ + k = 0`` at the parameter set of
     ``matrices`` (``(M, D, K)``, each a list whose first entry is that set's sparse matrix, as
     an evaluator's ``matrices`` returns them); None when no DOF is decoupled."""
-    import math
-
     dofs = [int(i) for i in np.asarray(dofs).ravel()]
     if not dofs:
         return None
@@ -573,9 +581,8 @@ def decoupled_note(dofs, matrices) -> dict | None:
     lam = np.roots([m, d, k])
     lam = lam[np.argmax(lam.imag)]
     sign, hz = "+-"[int(lam.imag < 0)], abs(lam.imag) / (2 * math.pi)
-    many = len(dofs) != 1
-    sentence = (f"{len(dofs)} DOF{'s' if many else ''} with mass (first: DOF {i + 1}, 1-based) "
-                f"{'are' if many else 'is'} decoupled (row and column hold only the diagonal in every "
+    sentence = (f"{count(len(dofs), 'DOF', thousands=False)} with mass (first: DOF {i + 1}, 1-based) "
+                f"{'is' if len(dofs) == 1 else 'are'} decoupled (row and column hold only the diagonal in every "
                 f"matrix of M, D and K): each adds an oscillator's eigenvalues of its own (DOF {i + 1}: λ = "
                 f"{lam.real + 0.0:.6g} {sign} {abs(lam.imag):.6g}i, {hz:.6g} Hz); "
                 "constraint rows left in with a unit diagonal? remove those DOFs (a DOF without mass adds no "
