@@ -106,15 +106,7 @@ def violations(law, params: dict, inputs: dict | None = None, states: dict | Non
     one phrase each (empty: admissible). ``inputs``: the operating point of the relax
     check (name -> value); ``skip``: parameters not checked (held fixed)."""
     spec = _region(law)
-    out = []
-    for name, (lo, hi) in spec["bounds"].items():
-        value = float(params.get(name, np.nan))
-        if name in skip or not math.isfinite(value):
-            continue
-        if value < lo:
-            out.append(f"{name} = {value:.4g} < {lo:g}")
-        elif value > hi:
-            out.append(f"{name} = {value:.4g} > {hi:g}")
+    out = beyond_bounds(law, params, skip)
     conditions, _, _ = _functions(law)
     values = [float(params.get(s, np.nan)) for s in _facts(law).parameter_names]
     for reason, fn in conditions:
@@ -140,16 +132,19 @@ def project(law, params: dict) -> dict:
     return out
 
 
-def beyond_bounds(law, params: dict) -> list[str]:
+def beyond_bounds(law, params: dict, skip: tuple = ()) -> list[str]:
     """Each finite parameter of ``params`` (name -> float, the law's units) outside the law's
     ``[admissible]`` bounds, as a phrase (``"beta = -1009 < 0"``), in the bounds' order; a
-    parameter not given or not determined (NaN) is not judged."""
+    parameter not given or not determined (NaN), or in ``skip``, is not judged (the bounds
+    part of :func:`violations`)."""
     out = []
     for name, (lo, hi) in _region(law)["bounds"].items():
         value = float(params.get(name, np.nan))
-        if math.isfinite(value) and value < lo:
+        if name in skip or not math.isfinite(value):
+            continue
+        if value < lo:
             out.append(f"{name} = {value:.4g} < {lo:g}")
-        elif math.isfinite(value) and value > hi:
+        elif value > hi:
             out.append(f"{name} = {value:.4g} > {hi:g}")
     return out
 
