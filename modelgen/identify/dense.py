@@ -22,6 +22,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.linalg import LinAlgError, _umath_linalg
 
+from . import covariance as _covariance
+
 __all__ = ["pinv_hermitian", "eigh", "svd_thin", "column_norms"]
 
 
@@ -77,7 +79,7 @@ def column_norms(X: np.ndarray) -> np.ndarray:
     sums pairwise, so that, other layouts and no C compiler take NumPy's reduction)."""
     fn = _sumsq_kernel()
     if fn is None or X.ndim != 2 or X.shape[1] < 2 or X.dtype != np.float64 or not X.flags.c_contiguous:
-        return np.sqrt(np.add.reduce(X * X, axis=0))
+        return _covariance.column_norms(X)
     out = np.empty(X.shape[1])
     fn(X.shape[0], X.shape[1], X.ctypes.data, out.ctypes.data)
     return np.sqrt(out)
