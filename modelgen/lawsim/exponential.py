@@ -396,6 +396,19 @@ def _sweep_kernel():
     return fns.get("mg_affine_sweep")
 
 
+def _step_blocks(terms, F, K: int, B: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The step maps of :meth:`Integrator._step_maps` (``terms``: per state row its ``(column,
+    value)`` entries; ``F``: per row the affine part or None) as dense blocks ``E`` (K, B, n,
+    n) and ``f`` (K, B, n), zero where no entry is given."""
+    E, f = np.zeros((K, B, n, n)), np.zeros((K, B, n))
+    for i, row in enumerate(terms):
+        for j, e in row:
+            E[:, :, i, j] = e
+        if F[i] is not None:
+            f[:, :, i] = F[i]
+    return E, f
+
+
 def _compose(integ: Integrator, x: np.ndarray, out: np.ndarray, compiled: bool = True) -> None:
     """The exact steps of a linear law composed in time, chunk by chunk: by the compiled
     sequential sweep (``csrc/mg_law.c``), or without a C compiler by prefix products."""
@@ -408,26 +421,16 @@ def _compose(integ: Integrator, x: np.ndarray, out: np.ndarray, compiled: bool =
     for k0 in range(0, T - 1, K):
         ks = np.arange(k0, min(k0 + K, T - 1) + 1)
         terms, F = integ._step_maps(apps, integ.inputs(apps, ks), np.ones((B, len(ks) - 1), dtype=bool))
+        E, f = _step_blocks(terms, F, len(ks) - 1, B, n)
         if kernel is not None:
-            # the step maps' blocks E (K, B, n, n) and f (K, B, n) written directly (the same
-            # values as the blocks of the augmented M below, without M and its two copies)
-            E, f = np.zeros((len(ks) - 1, B, n, n)), np.zeros((len(ks) - 1, B, n))
-            for i, row in enumerate(terms):
-                for j, e in row:
-                    E[:, :, i, j] = e
-                if F[i] is not None:
-                    f[:, :, i] = F[i]
             start = np.ascontiguousarray(out[:, :, k0])
             chunk = np.empty((B, n, len(ks)))
             kernel(B, n, len(ks), E.ctypes.data, f.ctypes.data, start.ctypes.data, chunk.ctypes.data)
             out[:, :, k0 + 1:k0 + len(ks)] = chunk[:, :, 1:]
             continue
-        M = np.zeros((len(ks) - 1, B, n + 1, n + 1))
-        for i, row in enumerate(terms):
-            for j, e in row:
-                M[:, :, i, j] = e
-            if F[i] is not None:
-                M[:, :, i, n] = F[i]
+        M = np.zeros((len(ks) - 1, B, n + 1, n + 1))       # the augmented step maps [[E, f], [0, 1]]
+        M[:, :, :n, :n] = E
+        M[:, :, :n, n] = f
         M[:, :, n, n] = 1.0
         step = 1
         while step < M.shape[0]:          # M[k] <- M[k] @ ... @ M[0] (Hillis-Steele)
