@@ -130,25 +130,26 @@ class Library:
         """
         if not self.parameters:
             raise ValueError(f"library {self.name!r} has no parameter map")
-        fn = self._compiled
-        if fn is None:
-            fn = self._compiled = self._parameter_function()
         if all(type(c) is np.ndarray and c.ndim == 1 and c.dtype == np.float64 for c in coefficients):
             # one coefficient vector per rate (the fits' own calls, 2 900 per default study): the
             # parameters are scalars, so no moving of axes, broadcasting and stacking (50 of
             # the 60 us per call); the same numbers (:func:`to_parameters_reference`)
             flat = np.concatenate(coefficients)
             with np.errstate(divide="ignore", invalid="ignore"):
-                out = fn(*flat)
+                out = self._function()(*flat)
             return np.array(out, dtype=np.float64)
         return self.to_parameters_reference(coefficients)
+
+    def _function(self):
+        """The compiled parameter map (built on first use)."""
+        if self._compiled is None:
+            self._compiled = self._parameter_function()
+        return self._compiled
 
     def to_parameters_reference(self, coefficients: list[np.ndarray]) -> np.ndarray:
         """:meth:`to_parameters` for any common leading shape of the coefficients (what it
         did for every call before its one-vector-per-rate path; kept as its reference)."""
-        fn = self._compiled
-        if fn is None:
-            fn = self._compiled = self._parameter_function()
+        fn = self._function()
         flat = np.concatenate([np.asarray(c, dtype=np.float64) for c in coefficients], axis=-1)
         with np.errstate(divide="ignore", invalid="ignore"):
             out = fn(*np.moveaxis(flat, -1, 0))
