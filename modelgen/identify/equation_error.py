@@ -151,12 +151,11 @@ class BatchRefit:
         return out
 
 
-def _regress(lib, j: int, values: dict, target: np.ndarray, rows: slice, rcond: float, theta=None):
-    """Least squares of one rate: coefficients (k,), the regression (library rows (m, k),
-    residuals (m,)) for the joint covariance, indices of terms in exactly-degenerate
-    directions, diagnostics. ``theta``: the rate's library matrix on ``values`` where already
-    evaluated (None: evaluated here)."""
-    Theta = (lib.evaluate(values, j) if theta is None else theta)[rows]
+def _regress(theta: np.ndarray, target: np.ndarray, rows: slice, rcond: float):
+    """Least squares of one rate on its library matrix ``theta`` (n, k): coefficients (k,),
+    the regression (library rows (m, k), residuals (m,)) for the joint covariance, indices
+    of terms in exactly-degenerate directions, diagnostics."""
+    Theta = theta[rows]
     y = target[rows]
     xi, s, Vt, good = _solve(Theta, y, rcond)
     flagged = set()
@@ -420,8 +419,7 @@ class EquationError(Estimator):
         thetas = [lib.evaluate(fitted_values, j) for j in range(len(lib.states))]
         coefs, regressions, flagged, unexplained, conditions = [], [], [], [], []
         for j, state in enumerate(lib.states):
-            xi, regression, bad, d = _regress(lib, j, fitted_values, fitted_derivs[state], rows, opts.rcond,
-                                              thetas[j])
+            xi, regression, bad, d = _regress(thetas[j], fitted_derivs[state], rows, opts.rcond)
             coefs.append(xi)
             regressions.append(regression)
             flagged.append(bad)
