@@ -77,15 +77,22 @@ class ShiftedRefit:
             C = _library.shift_matrix(terms, nb, d)               # (K, nb, k)
             A = np.einsum("kbi,bc,kcj->kij", C, G, C)
             rhs = np.einsum("kbi,b->ki", C, h)
-            scale = np.sqrt(np.einsum("kii->ki", A))
-            scale = np.where(scale > 0, scale, 1.0)
-            An = A / scale[:, :, None] / scale[:, None, :]
-            inv = pinv_hermitian(An, max(self.rcond**2, 1e-15))
+            inv, scale = _scaled_pinv(A, max(self.rcond**2, 1e-15))
             coefs.append(np.einsum("kij,kj->ki", inv, rhs / scale) / scale)
         out = lib.to_parameters(coefs)
         if self.blocked:
             out[:, list(self.blocked)] = np.nan
         return out
+
+
+def _scaled_pinv(A: np.ndarray, rcond) -> tuple[np.ndarray, np.ndarray]:
+    """The pseudo-inverse of each stacked Gram matrix ``A`` (K, k, k) scaled to a unit
+    diagonal (``rcond``: :func:`.dense.pinv_hermitian`'s, a float or (K,)), and the scale
+    (K, k): ``A⁺ b = (inv @ (b / scale)) / scale``."""
+    scale = np.sqrt(np.einsum("kii->ki", A))
+    scale = np.where(scale > 0, scale, 1.0)
+    An = A / scale[:, :, None] / scale[:, None, :]
+    return pinv_hermitian(An, rcond), scale
 
 
 def _shift_rows(refit: ShiftedRefit, shifts: np.ndarray) -> np.ndarray:
@@ -141,10 +148,7 @@ class BatchRefit:
             Ct = C.transpose(0, 2, 1)
             A = Ct @ G[apps] @ C
             rhs = (Ct @ h[apps][:, :, None])[:, :, 0]
-            scale = np.sqrt(np.einsum("kii->ki", A))
-            scale = np.where(scale > 0, scale, 1.0)
-            An = A / scale[:, :, None] / scale[:, None, :]
-            inv = pinv_hermitian(An, self.rcond[apps])
+            inv, scale = _scaled_pinv(A, self.rcond[apps])
             coefs.append((inv @ (rhs / scale)[:, :, None])[:, :, 0] / scale)
         out = self.first.library.to_parameters(coefs)
         out[self.blocked[apps]] = np.nan
