@@ -39,8 +39,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import dense as _dense
-from .dense import column_norms
+from .dense import column_norms, eigh
 from .library import monomials
 from .tvr import gradient_matrix, noise_band, solve_banded
 
@@ -336,7 +335,7 @@ def _pseudo_solve(gram: np.ndarray, b: np.ndarray, rcond: float) -> np.ndarray:
     """``pinv(gram, rcond, hermitian=True) @ b`` for a small symmetric ``gram`` from its
     eigendecomposition (what ``pinv`` does, without its generic wrapping, which cost more than
     the decomposition at k = 3: cProfile of a warm study)."""
-    w, V = _dense.eigh(gram)
+    w, V = eigh(gram)
     large = np.abs(w) > rcond * np.max(np.abs(w))
     inv = np.where(large, 1.0 / np.where(large, w, 1.0), 0.0)
     return V @ ((inv if b.ndim == 1 else inv[:, None]) * (V.T @ b))
