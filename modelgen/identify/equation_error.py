@@ -77,15 +77,22 @@ class ShiftedRefit:
             C = _library.shift_matrix(terms, nb, d)               # (K, nb, k)
             A = np.einsum("kbi,bc,kcj->kij", C, G, C)
             rhs = np.einsum("kbi,b->ki", C, h)
-            scale = np.sqrt(np.einsum("kii->ki", A))
-            scale = np.where(scale > 0, scale, 1.0)
-            An = A / scale[:, :, None] / scale[:, None, :]
-            inv = pinv_hermitian(An, max(self.rcond**2, 1e-15))
+            inv, scale = _scaled_pinv(A, max(self.rcond**2, 1e-15))
             coefs.append(np.einsum("kij,kj->ki", inv, rhs / scale) / scale)
         out = lib.to_parameters(coefs)
         if self.blocked:
             out[:, list(self.blocked)] = np.nan
         return out
+
+
+def _scaled_pinv(A: np.ndarray, rcond) -> tuple[np.ndarray, np.ndarray]:
+    """The pseudo-inverse of each stacked Gram matrix ``A`` (K, k, k) scaled to a unit
+    diagonal (``rcond``: :func:`.dense.pinv_hermitian`'s, a float or (K,)), and the scale
+    (K, k): ``A⁺ b = (inv @ (b / scale)) / scale``."""
+    scale = np.sqrt(np.einsum("kii->ki", A))
+    scale = np.where(scale > 0, scale, 1.0)
+    An = A / scale[:, :, None] / scale[:, None, :]
+    return pinv_hermitian(An, rcond), scale
 
 
 def _shift_rows(refit: ShiftedRefit, shifts: np.ndarray) -> np.ndarray:
@@ -141,22 +148,18 @@ class BatchRefit:
             Ct = C.transpose(0, 2, 1)
             A = Ct @ G[apps] @ C
             rhs = (Ct @ h[apps][:, :, None])[:, :, 0]
-            scale = np.sqrt(np.einsum("kii->ki", A))
-            scale = np.where(scale > 0, scale, 1.0)
-            An = A / scale[:, :, None] / scale[:, None, :]
-            inv = pinv_hermitian(An, self.rcond[apps])
+            inv, scale = _scaled_pinv(A, self.rcond[apps])
             coefs.append((inv @ (rhs / scale)[:, :, None])[:, :, 0] / scale)
         out = self.first.library.to_parameters(coefs)
         out[self.blocked[apps]] = np.nan
         return out
 
 
-def _regress(lib, j: int, values: dict, target: np.ndarray, rows: slice, rcond: float, theta=None):
-    """Least squares of one rate: coefficients (k,), the regression (library rows (m, k),
-    residuals (m,)) for the joint covariance, indices of terms in exactly-degenerate
-    directions, diagnostics. ``theta``: the rate's library matrix on ``values`` where already
-    evaluated (None: evaluated here)."""
-    Theta = (lib.evaluate(values, j) if theta is None else theta)[rows]
+def _regress(theta: np.ndarray, target: np.ndarray, rows: slice, rcond: float):
+    """Least squares of one rate on its library matrix ``theta`` (n, k): coefficients (k,),
+    the regression (library rows (m, k), residuals (m,)) for the joint covariance, indices
+    of terms in exactly-degenerate directions, diagnostics."""
+    Theta = theta[rows]
     y = target[rows]
     xi, s, Vt, good = _solve(Theta, y, rcond)
     flagged = set()
@@ -420,8 +423,7 @@ class EquationError(Estimator):
         thetas = [lib.evaluate(fitted_values, j) for j in range(len(lib.states))]
         coefs, regressions, flagged, unexplained, conditions = [], [], [], [], []
         for j, state in enumerate(lib.states):
-            xi, regression, bad, d = _regress(lib, j, fitted_values, fitted_derivs[state], rows, opts.rcond,
-                                              thetas[j])
+            xi, regression, bad, d = _regress(thetas[j], fitted_derivs[state], rows, opts.rcond)
             coefs.append(xi)
             regressions.append(regression)
             flagged.append(bad)
