@@ -401,6 +401,25 @@ def _zero_coefficient(prep: Preparation, analysed: dict) -> list[str]:
             "nothing (unplugged or not scaled), not a measured coefficient"]
 
 
+def _constant_coefficient_note(prep: Preparation, analysed: dict) -> None:
+    """Note a COF that holds one value at every finite loaded sample (at least
+    :data:`SATURATION_RUN` twice over): no measured channel resolves a sliding contact without
+    a change in its last digit, so it is a constant a program wrote, a logger holding one
+    value, or a resolution coarser than the friction's variation. The application is kept
+    (the value may be the coefficient), but every fit of it sees no noise: its model-error
+    band has zero width and no standard error can be estimated from it."""
+    if "mu" in prep.absent:
+        return
+    mu = analysed["mu"]
+    finite = mu[np.isfinite(mu)]
+    if finite.size < 2 * SATURATION_RUN or np.any(finite != finite[0]):
+        return
+    prep.notes.append(f"mu holds the one value {float(finite[0]):.6g} at every one of the {finite.size} loaded "
+                      "sample(s): a constant written by a program, a logger holding one value or a resolution "
+                      "coarser than the friction's variation, not a resolved measurement (its fits see no noise: "
+                      "a model-error band of zero width, no standard error)")
+
+
 def _causes(prep: Preparation, analysed: dict, real: np.ndarray, lo: int, hi: int) -> str:
     """What makes rows ``[lo, hi)`` missing, e.g. ``NaN/inf in mu, spikes in temperature``."""
     causes = []
@@ -647,6 +666,7 @@ def prepare_application(arrays: dict, first_row, options: ReadOptions | None = N
                 or _saturated(prep, analysed, rows))
     if problems:
         return prep.fail(problems)
+    _constant_coefficient_note(prep, analysed)
     missing = _missing_mask(prep, analysed)
     prep.n_bridged = int(missing.sum())
     problem = _gap_problem(prep, analysed, missing, rows, frame.h, opts.max_gap)
