@@ -188,3 +188,115 @@ def test_fit_driver_widens_output_error_under_model_error():
         se = np.sqrt(a.covariance[j, j])
         assert a.intervals["beta"] == pytest.approx((a.params["beta"] - 1.959964 * se,
                                                      a.params["beta"] + 1.959964 * se), rel=1e-9)
+
+
+# --------------------------------------------------------------------------- the ramp's own variance
+# (the candidate of docs/identification.md, *The ramp's own variance*: slow_misfit.pool(..., ramp=True))
+
+
+def _ramp_procedure(seed, n_apps, tau2, sigma=1.0, m=300):
+    """Linear applications of one design whose unknowns absorb most of a ramp (a level, a
+    saturating rise and a peak: the rise is nearly a ramp), each with a ramp ``c P_1`` of
+    variance ``tau2`` and white noise ``sigma``: the fits, their estimates, the ramp's column
+    and the design."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 1.0, m)
+    J = np.stack([np.ones(m), 1.0 - np.exp(-t / 0.7), np.exp(-((t - 0.4) / 0.05) ** 2)], axis=1)
+    B1 = _legendre(m, 1)[:, 0]
+    fits, estimates = [], []
+    for _ in range(n_apps):
+        y = B1 * np.sqrt(tau2) * rng.standard_normal() + sigma * rng.standard_normal(m)
+        beta = np.linalg.lstsq(J, y, rcond=None)[0]
+        fits.append(_Fit(J, y - J @ beta, ("level", "rise", "peak")))
+        fits[-1].covariance_ = sigma ** 2 * np.linalg.inv(J.T @ J)
+        estimates.append(beta)
+    return fits, np.array(estimates), B1, J
+
+
+def _ramp_inputs(stats):
+    """``u_1``, ``G_11``, the noise levels and ``‖B_1‖²`` of one output's statistics."""
+    return (np.array([s["u"][0][0] for s in stats]), np.array([s["G"][0][0, 0] for s in stats]),
+            np.array([s["noise"][0] for s in stats]), np.array([s["norm"][0][0] for s in stats]))
+
+
+def test_ramp_variance_is_the_likelihood_root():
+    """The ramp's variance is the root of the Gaussian likelihood's score of the per-application
+    trend coefficients ``c = u_1/G_11`` (variance τ² + σ²/G_11; in the weights the procedure's
+    median σ²), found here by brute force on the formulas of the docs (Π = J(JᵀJ)⁻¹Jᵀ, the
+    noise level of the statistics); kept whole above its null standard errors, else 0."""
+    from scipy.optimize import brentq
+
+    fits, _, B1, J = _ramp_procedure(6, 40, tau2=0.3)
+    stats = [slow_misfit.statistics(f) for f in fits]
+    Pi = J @ np.linalg.solve(J.T @ J, J.T)
+    g11 = B1 @ (np.eye(J.shape[0]) - Pi) @ B1
+    assert 0.001 < g11 / (B1 @ B1) < 0.05            # the unknowns absorb most of the ramp
+    c = np.array([B1 @ f.solution_.r for f in fits]) / g11
+    noise = np.array([s["noise"][0] for s in stats])
+    x = c ** 2 - noise / g11
+    base = np.median(noise) / g11
+
+    def score(tau2):
+        return np.sum(x - tau2) / (tau2 + base) ** 2     # one G_11 for every application: one weight
+
+    root = brentq(score, 0.0, 100.0, xtol=1e-14)
+    assert root == pytest.approx(np.mean(x), rel=1e-9)
+    u1, G11, levels, norm = _ramp_inputs(stats)
+    np.testing.assert_allclose(G11, g11, rtol=1e-9)
+    assert slow_misfit.ramp_variance(u1, G11, levels, 0.0, norm) == pytest.approx(root, rel=1e-8)
+    null = np.sqrt(2.0 / (len(fits) * base ** -2.0))
+    assert root > 2.0 * null
+    assert slow_misfit.ramp_variance(u1, G11, levels, 2.0, norm) == pytest.approx(root, rel=1e-8)
+    assert slow_misfit.ramp_variance(u1, G11, levels, root / null + 0.01, norm) == 0.0
+    # applications of different designs: the weights differ, the root is still the score's
+    w = np.array([1.0, 0.5] * 20)
+    u1w, g11w = u1 * w, G11 * w * w                    # a ramp of another size in the residual rows
+    xw = (u1w / g11w) ** 2 - levels / g11w
+    basew = np.median(levels) / g11w
+    rootw = brentq(lambda t: np.sum((xw - t) / (t + basew) ** 2), 0.0, 100.0, xtol=1e-14)
+    assert slow_misfit.ramp_variance(u1w, g11w, levels, 0.0) == pytest.approx(rootw, rel=1e-6)
+
+
+def test_ramp_variance_gives_the_true_covariance():
+    """With many applications of a known ramp variance the candidate pool finds it, and the
+    ramp's share of the widened covariance makes it the true one, ``σ²(JᵀJ)⁻¹ + τ² D₁D₁ᵀ``
+    (D₁ = (JᵀJ)⁻¹JᵀB₁), which the estimates' own scatter over the applications confirms; the
+    default pool, one variance over ten degrees, sees little of the ramp the unknowns absorbed."""
+    tau2 = 0.3
+    fits, estimates, B1, J = _ramp_procedure(7, 400, tau2)
+    stats = [slow_misfit.statistics(f) for f in fits]
+    variances = slow_misfit.pool(stats, ramp=True)["coefficient"]
+    assert variances[0] == pytest.approx(tau2, rel=0.15)
+    D1 = np.linalg.solve(J.T @ J, J.T @ B1)
+    np.testing.assert_allclose(stats[0]["D"][0][:, 0], D1, rtol=1e-8)
+    true = np.linalg.inv(J.T @ J) + tau2 * np.outer(D1, D1)
+    ramp_only = {"coefficient": np.concatenate([variances[:1], np.zeros(slow_misfit.DEGREE - 1)])}
+    widened = fits[0].covariance_ + slow_misfit.added_covariance(stats[0], ramp_only, list(fits[0].law.params))
+    np.testing.assert_allclose(np.diag(widened), np.diag(true), rtol=0.15)
+    scatter = np.cov(estimates.T)
+    np.testing.assert_allclose(np.diag(scatter), np.diag(true), rtol=0.15)
+    assert true[1, 1] / fits[0].covariance_[1, 1] > 3.0          # the ramp dominates the rise
+    default = slow_misfit.pool(stats)["coefficient"]
+    plain = fits[0].covariance_ + slow_misfit.added_covariance(stats[0], {"coefficient": default},
+                                                               list(fits[0].law.params))
+    assert plain[1, 1] < 0.5 * true[1, 1]
+
+
+def test_ramp_variance_without_ramp_and_when_absorbed():
+    """No ramp: the estimate is within its null standard errors in most procedures and 0 there;
+    a ramp the unknowns contain exactly tells nothing (no application is used)."""
+    zero = 0
+    for seed in range(20):
+        fits, _, _, _ = _ramp_procedure(200 + seed, 12, tau2=0.0)
+        zero += slow_misfit.pool([slow_misfit.statistics(f) for f in fits], ramp=True)["coefficient"][0] == 0.0
+    assert zero >= 17
+    m = 200
+    t = np.linspace(0.0, 1.0, m)
+    J = np.stack([np.ones(m), t], axis=1)
+    rng = np.random.default_rng(1)
+    fits = []
+    for _ in range(6):
+        y = rng.standard_normal(m)
+        fits.append(_Fit(J, y - J @ np.linalg.lstsq(J, y, rcond=None)[0], ("level", "slope")))
+    u1, G11, levels, norm = _ramp_inputs([slow_misfit.statistics(f) for f in fits])
+    assert slow_misfit.ramp_variance(u1, G11, levels, 2.0, norm) is None

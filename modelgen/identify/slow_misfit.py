@@ -25,6 +25,11 @@ standard errors of itself under noise alone, floored at 0 — a procedure whose 
 slow misfit, or too few applications to tell it from the noise, keeps the noise's standard
 errors.
 
+A candidate the fits do not use, ``pool(..., ramp=True)``, gives the ramp (degree 1) a
+variance of its own (:func:`ramp_variance`): right for rate-and-state on procedures of 24
+applications, not on 6, and wrong where the slow misfit is not a ramp (Ostermeyer output
+error, Stribeck; docs/identification.md, *The ramp's own variance*).
+
 Per application (:func:`statistics`, where the fit ran: a (Q,)-vector, two (Q, Q) matrices
 and the (k, Q) sensitivity per output) and per procedure (:func:`apply`, on the records,
 once every fit is back). Least-squares strategies only (output error, algebraic least
@@ -39,12 +44,15 @@ from numpy.polynomial.legendre import legvander
 
 from .covariance import sensitivity
 
-__all__ = ["DEGREE", "SIGNIFICANCE", "statistics", "pool", "added_covariance", "apply", "KEY"]
+__all__ = ["DEGREE", "SIGNIFICANCE", "statistics", "pool", "ramp_variance", "added_covariance", "apply", "KEY"]
 
 #: degrees of the slow basis (Legendre polynomials of degree 1 … DEGREE per output)
 DEGREE = 10
 #: an estimated variance within this many of its null standard errors of 0 is taken as 0
 SIGNIFICANCE = 2.0
+#: an application whose residual keeps less than this share of the ramp's squared norm tells
+#: nothing of the ramp (the unknowns contain it): :func:`ramp_variance` skips it
+ABSORBED = 1e-8
 #: the diagnostics key of an application's statistics
 KEY = "slow_misfit"
 
@@ -92,7 +100,8 @@ def _layout(est):
 
 def statistics(est, degree: int = DEGREE) -> dict | None:
     """One least-squares fit's share of the procedure's estimate: per output its residual's
-    components on the slow basis ``u`` (p, Q), ``G`` (p, Q, Q), the noise's low-frequency
+    components on the slow basis ``u`` (p, Q), ``G`` (p, Q, Q), the basis' squared norms
+    ``norm`` (p, Q) (``diag BᵀB``), the noise's low-frequency
     level ``noise`` (p,) and the parameters' sensitivity ``D`` (p, k, Q) in the parameters'
     units (``params``: their names, the fit's free parameters). None without a residual
     layout or a covariance."""
@@ -121,12 +130,13 @@ def statistics(est, degree: int = DEGREE) -> dict | None:
         seen = W[o] > 0
         noise[o] = _low_frequency_level(r[o::p][seen])
     blocks = [slice(o * degree, (o + 1) * degree) for o in range(p)]
+    norm = np.einsum("mq,mq->q", B, B)
     return {"outputs": outputs, "params": names, "degree": degree,
             "u": np.stack([u[b] for b in blocks]), "G": np.stack([G[b, b] for b in blocks]),
-            "noise": noise, "D": np.stack([D[:, b] for b in blocks])}
+            "noise": noise, "D": np.stack([D[:, b] for b in blocks]), "norm": np.stack([norm[b] for b in blocks])}
 
 
-def pool(stats: list, significance: float = SIGNIFICANCE) -> dict:
+def pool(stats: list, significance: float = SIGNIFICANCE, ramp: bool = False) -> dict:
     """The procedure's slow-error variance per output, name -> (Q,) (one variance ``v`` for
     every degree), from the :func:`statistics` of its applications (None entries skipped):
     the method of moments over every entry of the summed second moments,
@@ -134,7 +144,11 @@ def pool(stats: list, significance: float = SIGNIFICANCE) -> dict:
         Σ_a (u uᵀ − σ² G) = v Σ_a G G   (least squares over the Q² entries),
 
     then reduced by ``significance`` times its standard error under noise alone (``u`` Gaussian
-    of covariance ``σ² G``: ``cov(u_i u_j, u_k u_l) = C_ik C_jl + C_il C_jk``) and floored at 0."""
+    of covariance ``σ² G``: ``cov(u_i u_j, u_k u_l) = C_ik C_jl + C_il C_jk``) and floored at 0.
+
+    ``ramp`` (a candidate, not used by the fits: docs/identification.md, *The ramp's own
+    variance*): the ramp (degree 1) gets its own variance (:func:`ramp_variance`), ``v`` is
+    that of degrees 2 … Q."""
     stats = [s for s in stats if s is not None]
     if not stats:
         return {}
@@ -143,19 +157,74 @@ def pool(stats: list, significance: float = SIGNIFICANCE) -> dict:
         mine = [s for s in stats if len(s["outputs"]) > o and s["outputs"][o] == name]
         Q = mine[0]["degree"]
         G = np.stack([s["G"][o] for s in mine])                    # (n, Q, Q)
-        C = G * np.array([s["noise"][o] for s in mine])[:, None, None]
+        noise = np.array([s["noise"][o] for s in mine])
         u = np.stack([s["u"][o] for s in mine])
-        y = np.einsum("ai,aj->ij", u, u) - C.sum(axis=0)
-        x = np.einsum("aij,ajk->ik", G, G)
-        # var(uᵀ x u) = 2 tr(x C x C) for Gaussian u of covariance C, x symmetric
-        xC = np.einsum("ij,ajk->aik", x, C)
-        null = 2.0 * float(np.einsum("aij,aji->", xC, xC))
-        xx = float(np.sum(x * x))
-        if not xx > 0:
+        if not ramp:
+            v = _block_variance(u, G, noise, significance)
+            if v is not None:
+                out[name] = np.full(Q, v)
             continue
-        v = float(np.sum(x * y)) / xx
-        out[name] = np.full(Q, max(v - significance * np.sqrt(max(null, 0.0)) / xx, 0.0))
+        v = _block_variance(u[:, 1:], G[:, 1:, 1:], noise, significance) if Q > 1 else 0.0
+        norm = np.array([s["norm"][o][0] if "norm" in s else 0.0 for s in mine])
+        tau = ramp_variance(u[:, 0], G[:, 0, 0], noise, significance, norm)
+        if v is None and tau is None:
+            continue
+        out[name] = np.concatenate([[tau or 0.0], np.full(Q - 1, v or 0.0)])
     return out
+
+
+def _block_variance(u: np.ndarray, G: np.ndarray, noise: np.ndarray, significance: float) -> float | None:
+    """One variance for the degrees of ``u`` (n, q), ``G`` (n, q, q) (their noise levels
+    ``noise`` (n,)): the moments of :func:`pool`, shrunk; None where ``Σ G G`` is 0."""
+    C = G * noise[:, None, None]
+    y = np.einsum("ai,aj->ij", u, u) - C.sum(axis=0)
+    x = np.einsum("aij,ajk->ik", G, G)
+    # var(uᵀ x u) = 2 tr(x C x C) for Gaussian u of covariance C, x symmetric
+    xC = np.einsum("ij,ajk->aik", x, C)
+    null = 2.0 * float(np.einsum("aij,aji->", xC, xC))
+    xx = float(np.sum(x * x))
+    if not xx > 0:
+        return None
+    v = float(np.sum(x * y)) / xx
+    return max(v - significance * np.sqrt(max(null, 0.0)) / xx, 0.0)
+
+
+def ramp_variance(u1: np.ndarray, g11: np.ndarray, noise: np.ndarray, significance: float = SIGNIFICANCE,
+                  norm=None, iterations: int = 50) -> float | None:
+    """The variance ``τ²`` of the ramp (degree 1) of one output over a procedure's applications,
+    from what a linear trend fitted beside each application's law would see: its coefficient
+    ``c_a = u_1 / G_11`` (one Gauss–Newton step of that fit from the law's solution, which the
+    residual is orthogonal to; ``u1``, ``g11`` (n,) the applications' ``u_1`` and ``G_11``), of
+    noise variance ``s_a² = σ_a² / G_11`` (``noise`` (n,) the σ²): ``c_a ~ N(0, τ² + s_a²)``,
+    independent between applications. ``τ²`` is the root of that likelihood's score (a
+    weighted mean of ``c_a² − s_a²``, weights ``1/(τ² + s̄_a²)²``, iterated from the plain
+    mean, floored at 0; ``s̄_a²`` with the procedure's median noise level in place of the
+    application's own, which would otherwise weight its own term: a low estimate, a large
+    term, a large weight), kept where it exceeds ``significance`` times its standard error
+    under ``τ² = 0`` (``sqrt(2 / Σ s̄_a⁻⁴)``), else 0: a test, not a shrinkage — an estimate
+    less a fixed amount stays biased low however many applications there are. The ramp is
+    what the parameters absorb most of (a rate-and-state fit keeps 0.1 % of its squared norm
+    in the residual), so it cannot share one variance with the degrees the residual shows.
+    What the higher degrees' error leaks into ``u_1`` (``Σ_{q>1} G_1q c_q``) is not removed.
+    None without an application whose residual keeps more than :data:`ABSORBED` of the
+    ramp's squared norm (``norm`` (n,), ``‖B_1‖²``; None: every positive ``G_11``)."""
+    a = np.asarray(g11, dtype=np.float64)
+    use = (a > 0) & (a > ABSORBED * (0.0 if norm is None else np.asarray(norm, dtype=np.float64)))
+    if not np.any(use):
+        return None
+    a, u1, noise = a[use], np.asarray(u1, dtype=np.float64)[use], np.asarray(noise, dtype=np.float64)[use]
+    x = (u1 / a) ** 2 - noise / a
+    base = float(np.median(noise)) / a
+    tau = max(float(np.mean(x)), 0.0)
+    for _ in range(iterations):
+        w = 1.0 / (tau + base) ** 2
+        new = max(float(np.sum(w * x) / np.sum(w)), 0.0)
+        if abs(new - tau) <= 1e-10 * (tau + float(np.median(base))):
+            tau = new
+            break
+        tau = new
+    null = np.sqrt(2.0 / float(np.sum(base ** -2.0)))
+    return tau if tau > significance * null else 0.0
 
 
 def added_covariance(stat: dict, variances: dict, params: list) -> np.ndarray:
