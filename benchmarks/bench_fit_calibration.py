@@ -21,7 +21,9 @@ it. ``--decompose`` splits that distance into the parts of the within-applicatio
 candidate standard error that counts the residual's slow structure as an error. A table
 sets the product's standard errors (the fit driver's: each covariance with the slow misfit
 estimated from its procedure's own fits, :mod:`modelgen.identify.slow_misfit`) beside the
-noise-only ones and, with ``--process``, the generator's known process's.
+noise-only ones and, with ``--process``, the generator's known process's; ``--ramp`` beside
+them the candidate with the ramp's own variance (not used by the fits: docs/identification.md,
+*The ramp's own variance*), ``--applications N`` procedures of N applications.
 
 Generators (every one carries the law's states over between applications; the
 rate-and-state law heals theta in the pauses, ``pause = "law"`` in its file):
@@ -50,6 +52,7 @@ Usage (from the repository root)::
 
     python benchmarks/bench_fit_calibration.py [--seeds 20] [--first-seed 1000] [--only ratestate,...]
         [--generators law,noise,drift,default] [--decompose] [--slow-basis 24] [--measured rule|fit]
+        [--ramp] [--applications 24]
 """
 
 from __future__ import annotations
@@ -152,10 +155,13 @@ def as_measured(law_name: str, truth: dict, m: float, d: float, c: float, means:
     return None if rule is None else rule[0](dict(truth), m, d, c, means)
 
 
-def generator(cell: str, name: str) -> Generator:
+def generator(cell: str, name: str, applications: int = 0) -> Generator:
+    """The cell's generator ``name``; ``applications`` > 0: that many per procedure instead of
+    the cell's."""
     _, _, law_file, schedule, parameters, n = CELLS[cell]
     noise, model_error = GENERATORS[name]
-    return Generator(name, str(models_dir() / law_file), schedule, parameters, noise, model_error, n)
+    return Generator(name, str(models_dir() / law_file), schedule, parameters, noise, model_error,
+                     applications or n)
 
 
 def verdict(sd, cover) -> str:
@@ -290,6 +296,30 @@ def print_estimated(cells) -> None:
               f"{verdict(sd, cov)} |", flush=True)
 
 
+def print_ramp(cells) -> None:
+    """``--ramp``: the product's standard errors beside the candidate with the ramp's own
+    variance (``slow_misfit.pool(..., ramp=True)``), against the truth as measured (``drift``,
+    ``default``) or the truth, estimate ± 1.96 se, with the median / mean standard-error ratio
+    to the noise-only ones and the share of fits whose standard errors grew by more than 5 %."""
+    rows = [c for c in cells if c.se_ramp is not None]
+    if not rows:
+        return
+    print("\nCandidate: the ramp's own variance (degree 1 per output, `slow_misfit.pool(..., ramp=True)`; not used by "
+          "the fits), robust SD(z) / coverage % (estimate ± 1.96 se):\n")
+    print("| law | strategy | generator | applications | against | product | candidate | se ratio candidate / noise "
+          "only (median/mean/share > 1.05) | bars (candidate) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for c in rows:
+        against = "measured" if c.generator in AS_MEASURED else "truth"
+        ratio = c.se_ramp / c.se
+        grown = " ".join(f"{n} {np.nanmedian(r):.2f}/{np.nanmean(r):.2f}/{100 * np.nanmean(r > 1.05):.0f} %"
+                         for n, r in zip(c.names, ratio.T))
+        sd, cov = c.sd_z(against, ramp=True), c.coverage(against, ramp=True)
+        print(f"| {c.law} | {c.strategy} | {c.generator} | {c.n_fits // max(c.n_procedures, 1)} | {against} | "
+              f"{_sd_cov(c, against, estimated=True)} | {_sd_cov(c, against, ramp=True)} | {grown} | "
+              f"{verdict(sd, cov)} |", flush=True)
+
+
 def print_symmetric(cells) -> None:
     """The coverage of the reported intervals beside that of ``estimate ± 1.96 se``."""
     print("\nCoverage % of the reported 95 % intervals (`lo_<p>`, `hi_<p>`) against that of estimate ± 1.96 se, "
@@ -333,6 +363,11 @@ def main():
     ap.add_argument("--process", action="store_true",
                     help="under the drift and default generators: also the standard "
                          "errors with the generator's within-application error (model_error_covariance)")
+    ap.add_argument("--ramp", action="store_true",
+                    help="least-squares cells: also the candidate standard errors with the ramp's own variance "
+                         "(slow_misfit.pool(..., ramp=True))")
+    ap.add_argument("--applications", type=int, default=0,
+                    help="applications per procedure (0: the cell's, 6 or 8)")
     ap.add_argument("--measured", choices=("rule", "fit"), default="rule",
                     help="the truth as measured: the effective-law rules (EFFECTIVE_LAWS), or the law's output-error "
                          "fit to the noise-free twin with every part at its constant level (exact where a rule is "
@@ -352,10 +387,11 @@ def main():
         for name in args.generators.split(","):
             t0 = time.perf_counter()
             extra = name in AS_MEASURED
-            c = calibrate(law, strategy, generator(cell, name), seeds, decompose=extra and args.decompose,
+            c = calibrate(law, strategy, generator(cell, name, args.applications), seeds,
+                          decompose=extra and args.decompose,
                           slow_basis=args.slow_basis if extra and strategy == "output-error" else 0,
                           effective=as_measured, measured_fit=args.measured == "fit",
-                          process=args.process and extra)
+                          process=args.process and extra, ramp=args.ramp and strategy != "equation-error")
             print_cell(c, time.perf_counter() - t0)
             cells.append(c)
     if "shared" in only:
@@ -374,6 +410,7 @@ def main():
     print_slow(cells, args.slow_basis)
     print_process(cells)
     print_estimated(cells)
+    print_ramp(cells)
     print_flagged(cells)
     print_symmetric(cells + shared)
 

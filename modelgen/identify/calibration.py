@@ -203,6 +203,9 @@ class Cell:
     #: the standard errors the fit driver reports: each fit's covariance with its procedure's
     #: slow misfit, estimated from the procedure's own fits (:mod:`.slow_misfit`), (n, k)
     se_estimated: np.ndarray | None = None
+    #: ``ramp``: the same with the ramp's own variance (a candidate, ``slow_misfit.pool(...,
+    #: ramp=True)``), (n, k)
+    se_ramp: np.ndarray | None = None
 
     def reference(self, against: str = "target") -> np.ndarray:
         if against == "measured":
@@ -210,11 +213,19 @@ class Cell:
         return self.target if against == "target" else self.truth
 
     def z(self, against: str = "target", slow: bool = False, process: bool = False,
-          estimated: bool = False) -> np.ndarray:
+          estimated: bool = False, ramp: bool = False) -> np.ndarray:
         ref = self.reference(against)
-        se = self.se_slow if slow else (self.se_process if process else (self.se_estimated if estimated else self.se))
         with np.errstate(divide="ignore", invalid="ignore"):
-            return (self.estimate - ref) / se
+            return (self.estimate - ref) / self.chosen_se(slow, process, estimated, ramp)
+
+    def chosen_se(self, slow: bool = False, process: bool = False, estimated: bool = False,
+                  ramp: bool = False) -> np.ndarray:
+        """The standard errors a flag names (none: the fits' own)."""
+        for flag, se in ((slow, self.se_slow), (process, self.se_process), (estimated, self.se_estimated),
+                         (ramp, self.se_ramp)):
+            if flag:
+                return se
+        return self.se
 
     def median_error(self, against: str = "truth") -> np.ndarray:
         """Median |relative error| against the generator's truth (or ``against``) (k,)."""
@@ -231,19 +242,20 @@ class Cell:
         return np.array([np.nanmedian(col) if np.any(np.isfinite(col)) else np.nan for col in g.T])
 
     def sd_z(self, against: str = "target", slow: bool = False, process: bool = False,
-             estimated: bool = False) -> np.ndarray:
-        return np.array([robust_sd(col) for col in self.z(against, slow, process, estimated).T])
+             estimated: bool = False, ramp: bool = False) -> np.ndarray:
+        return np.array([robust_sd(col) for col in self.z(against, slow, process, estimated, ramp).T])
 
     def coverage(self, against: str = "target", slow: bool = False, symmetric: bool = False,
-                 process: bool = False, estimated: bool = False) -> np.ndarray:
+                 process: bool = False, estimated: bool = False, ramp: bool = False) -> np.ndarray:
         """Share of 95 % intervals covering, over the applications whose z is finite (a
         missing target is no miss: :meth:`n_finite` says how many there are): the fits'
         reported intervals (:attr:`lo`, :attr:`hi`; a NaN interval is a miss), or
-        ``estimate ± 1.96 se`` (``symmetric``, ``slow``, ``process``, or a cell without intervals)."""
-        z = self.z(against, slow, process, estimated)
+        ``estimate ± 1.96 se`` (``symmetric``, ``slow``, ``process``, ``estimated``, ``ramp``, or a
+        cell without intervals)."""
+        z = self.z(against, slow, process, estimated, ramp)
         finite = np.isfinite(z)
         with np.errstate(invalid="ignore"):
-            if symmetric or slow or process or estimated or self.lo is None:
+            if symmetric or slow or process or estimated or ramp or self.lo is None:
                 inside = np.abs(z) <= 1.959964
             else:
                 ref = self.reference(against)
@@ -334,7 +346,7 @@ def _se(est, names) -> np.ndarray:
 
 def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, twin: bool = True,
               decompose: bool = False, slow_basis: int = 0, effective=None, measured_fit: bool = False,
-              process: bool = False) -> Cell:
+              process: bool = False, ramp: bool = False) -> Cell:
     """Fit every application of the procedures of ``seeds`` and (``twin``) of their
     noise-free twins (without: the target and the truth as measured are NaN).
 
@@ -352,7 +364,8 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
     ``slow_basis`` > 0: also the standard errors of :func:`slow_misfit_covariance` with
     that many Legendre polynomials (output error only); ``process``: also the standard errors
     with the generator's within-application error (:func:`model_error_covariance`, output
-    error only)."""
+    error only); ``ramp``: also the product's standard errors with the ramp's own variance
+    (a candidate: ``slow_misfit.pool(..., ramp=True)``)."""
     law = prepare(law)
     names = tuple(p for p in law.params if p not in law.fixed and p not in law.shared)
     rows = {k: [] for k in _ROWS}
@@ -376,21 +389,25 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
             _append(rows, gaps, *_application_row(est, law, strategy, names, context, i, still, slow_basis,
                                                   list(gaps), effective, measured_fit, process))
         rows["se_estimated"].extend(_estimated_se(mine, law, names))
+        nan = [[np.nan] * len(names)] * len(mine)
+        rows["se_ramp"].extend(_estimated_se(mine, law, names, ramp=True) if ramp else nan)
         if progress:
             progress(seed)
-    arrays = _arrays(rows, len(names), {"se_slow": slow_basis, "se_process": process})
+    arrays = _arrays(rows, len(names), {"se_slow": slow_basis, "se_process": process, "se_ramp": ramp})
     return Cell(law.name, strategy, generator.name, names, arrays["estimate"], arrays["se"], arrays["truth"],
                 arrays["target"], n_fits, len(seeds), np.array(flagged, dtype=np.float64), arrays["measured"],
                 arrays["levels"], {k: np.array(v, dtype=np.float64).reshape(-1, len(names)) for k, v in gaps.items()},
-                arrays["se_slow"], arrays["lo"], arrays["hi"], arrays["se_process"], arrays["se_estimated"])
+                arrays["se_slow"], arrays["lo"], arrays["hi"], arrays["se_process"], arrays["se_estimated"],
+                arrays["se_ramp"])
 
 
-def _estimated_se(fits: list, law, names) -> list:
+def _estimated_se(fits: list, law, names, ramp: bool = False) -> list:
     """The standard errors of ``names`` the fit driver reports for one procedure's ``ok`` fits
     ``(covariance, slow-misfit statistics)``: each covariance with the procedure's estimated
     slow misfit added (:func:`.slow_misfit.pool`, :func:`.slow_misfit.added_covariance`;
-    equation error, without statistics, keeps its own)."""
-    variances = slow_misfit.pool([s for _, s in fits])
+    equation error, without statistics, keeps its own); ``ramp``: the pool's candidate with
+    the ramp's own variance."""
+    variances = slow_misfit.pool([s for _, s in fits], ramp=ramp)
     idx = [law.params.index(n) for n in names]
     out = []
     for cov, stat in fits:
@@ -409,7 +426,7 @@ def _arrays(rows: dict, k: int, optional: dict) -> dict:
 
 
 _ROWS = ("estimate", "se", "truth", "target", "measured", "levels", "se_slow", "lo", "hi", "se_process",
-         "se_estimated")
+         "se_estimated", "se_ramp")
 
 
 def _append(rows: dict, gaps: dict, row: dict, gap: dict) -> None:
