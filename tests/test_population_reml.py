@@ -121,3 +121,20 @@ def test_posterior_under_a_singular_population_is_the_conditional_of_the_joint_g
     # along the directions the population does not vary in the posterior stays at its mean
     null = np.linalg.svd(b[None])[2][1:]
     np.testing.assert_allclose((post.mean - m) @ null.T, 0.0, atol=1e-10)
+
+
+def test_restricted_likelihood_value_without_its_gradient_is_the_textbook_criterion():
+    # the EM's likelihood checks take the REML term's value alone (_restricted_logdet), not the
+    # gradient part the direct maximisation needs: the value at (GLS mean, S) is the textbook
+    # criterion, and the term is the same number _restricted returns beside its gradient
+    from modelgen.identify.population import (_marginal_log_likelihood, _patterns, _restricted,
+                                              _restricted_logdet, observed_components, transform)
+
+    y, C = _incomplete()
+    log = np.zeros(3, dtype=bool)
+    yz, Cz = transform(y, C, log)
+    groups = _patterns(yz, Cz, observed_components(yz, Cz))
+    S = np.array([[0.45, 0.15, 0.05], [0.15, 0.35, -0.05], [0.05, -0.05, 0.25]])
+    expected, m = _restricted_ll_by_hand(y, C, S)
+    np.testing.assert_allclose(_marginal_log_likelihood(groups, m, S, reml=True), expected, rtol=1e-12)
+    assert _restricted_logdet(groups, S) == _restricted(groups, S)[0]

@@ -227,10 +227,9 @@ def _by_pattern(groups, mean, cov):
         yield idx, cov[np.ix_(idx, idx)][None] + C, y - mean[idx][None]
 
 
-def _restricted(groups, cov):
-    """REML's term: ``log det H`` of ``H = Σ_i W_i`` (the information on the population mean,
-    ``W_i = P_iᵀ M_i⁻¹ P_i`` with ``M_i = P_i S P_iᵀ + C_i``) and its gradient's part
-    ``Σ_i W_i H⁻¹ W_i`` (p, p): ``d log det H = −tr(Σ_i W_i H⁻¹ W_i dS)``."""
+def _information_on_mean(groups, cov):
+    """``H = Σ_i W_i`` (p, p), the information on the population mean (``W_i = P_iᵀ M_i⁻¹ P_i``
+    with ``M_i = P_i S P_iᵀ + C_i``), and the blocks ``(idx, M_i⁻¹)`` per pattern."""
     p = cov.shape[0]
     blocks = []
     H = np.zeros((p, p))
@@ -238,6 +237,21 @@ def _restricted(groups, cov):
         Mi = np.linalg.inv(M)
         blocks.append((idx, Mi))
         H[np.ix_(idx, idx)] += Mi.sum(axis=0)
+    return H, blocks
+
+
+def _restricted_logdet(groups, cov) -> float:
+    """REML's term ``log det H`` alone (:func:`_restricted` without its gradient part: the
+    likelihood's value needs only this; the same numbers)."""
+    return float(np.linalg.slogdet(_information_on_mean(groups, cov)[0])[1])
+
+
+def _restricted(groups, cov):
+    """REML's term: ``log det H`` of ``H = Σ_i W_i`` (the information on the population mean,
+    ``W_i = P_iᵀ M_i⁻¹ P_i`` with ``M_i = P_i S P_iᵀ + C_i``) and its gradient's part
+    ``Σ_i W_i H⁻¹ W_i`` (p, p): ``d log det H = −tr(Σ_i W_i H⁻¹ W_i dS)``."""
+    p = cov.shape[0]
+    H, blocks = _information_on_mean(groups, cov)
     Hi = np.linalg.inv(H)
     D = np.zeros((p, p))
     for idx, Mi in blocks:
@@ -254,8 +268,8 @@ def _marginal_log_likelihood(groups, mean, cov, reml: bool = False) -> float:
         sign, logdet = np.linalg.slogdet(M)
         quad = np.einsum("ki,ki->k", r, np.linalg.solve(M, r[:, :, None])[:, :, 0])
         total += float(np.sum(-0.5 * (logdet + quad + idx.size * np.log(2 * np.pi))))
-    if reml:
-        total -= 0.5 * _restricted(groups, cov)[0]
+    if reml:   # the value only: the gradient part of _restricted (a k-fold triple product) is not needed
+        total -= 0.5 * _restricted_logdet(groups, cov)
     return total
 
 
