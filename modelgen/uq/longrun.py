@@ -633,17 +633,29 @@ def posterior(x: np.ndarray, D: np.ndarray | None, seed: int = 0) -> dict:
     (P clipped to [1/2n, 1 - 1/2n]), ``best`` (index of the most likely model),
     ``threshold_factor`` and ``loglik`` (G,), the restricted log-likelihood of each model (no
     prior; records of the same procedure can be pooled by adding theirs)."""
+    inputs = _posterior_inputs(x, D)
+    return _posterior_from(inputs, reml_loglik(inputs["u"], inputs["X"], *inputs["grid"].T)[0], seed)
+
+
+def _posterior_inputs(x: np.ndarray, D: np.ndarray | None) -> dict:
+    """:func:`posterior`'s steps before the restricted likelihoods: the compressed margins'
+    design residuals, their normal scores ``u`` and thresholds (``scipy.special``), the
+    design ``X`` of full rank and the model ``grid``."""
     n = x.size
-    p = float(np.mean(x < 0.0))
     scale = float(np.median(np.abs(x)))
     y = np.arcsinh(x / scale) if scale > 0 else x       # monotone, keeps the sign: tames the tails
     fitted, resid, X = _residual_model(y, D)
     X = _full_rank(X)
     u = normal_scores(resid)
     thresholds = _score_of(resid, -fitted)               # stable <=> resid < -fitted <=> u < threshold
-    grid = model_grid(n)
+    return {"n": n, "p": float(np.mean(x < 0.0)), "u": u, "X": X, "thresholds": thresholds, "grid": model_grid(n)}
+
+
+def _posterior_from(inputs: dict, loglik: np.ndarray, seed: int) -> dict:
+    """:func:`posterior` from its inputs (:func:`_posterior_inputs`) and the grid models'
+    restricted log-likelihoods ``loglik`` (G,)."""
+    n, p, thresholds, grid = inputs["n"], inputs["p"], inputs["thresholds"], inputs["grid"]
     ts, ss, tl, sl = grid.T
-    loglik, _ = reml_loglik(u, X, ts, ss, tl, sl)
     lw = loglik + np.log(model_prior(grid))
     w = np.exp(lw - lw.max())
     w /= w.sum()
@@ -660,13 +672,41 @@ def posterior(x: np.ndarray, D: np.ndarray | None, seed: int = 0) -> dict:
             "loglik": loglik}
 
 
-def long_run_task(margins, level: float, seed: int, design: np.ndarray | None) -> LongRun:
-    """:func:`long_run` as an executor task (a worker process): with one BLAS thread, as the
-    study's own process runs it, so the numbers do not depend on where it ran."""
+def reml_loglik_task(u: np.ndarray, X: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """The restricted log-likelihoods (G,) of the ``grid`` models (:func:`reml_loglik`) as an
+    executor task (a worker process): with one BLAS thread, as the study's own process runs
+    it, so the numbers do not depend on where it ran. It needs NumPy and the compiled filter
+    only, not ``scipy.special`` (0.25-0.3 s of a worker's CPU to import)."""
     from ..runtime.blas import blas_threads
 
     with blas_threads(1):
-        return long_run(margins, level=level, seed=seed, design=design)
+        return reml_loglik(u, X, *grid.T)[0]
+
+
+class PendingLongRun:
+    """A :func:`long_run` whose restricted likelihoods (the Kalman filter of every grid model,
+    most of its cost) may run in a worker process meanwhile (:func:`long_run_soon`);
+    :meth:`result` finishes it here."""
+
+    def __init__(self, done: LongRun | None = None, inputs: dict | None = None, future=None,
+                 level: float = 0.95, seed: int = 0):
+        self.done, self.inputs, self.future, self.level, self.seed = done, inputs, future, level, seed
+
+    def result(self) -> LongRun:
+        """The :class:`LongRun` (the same numbers wherever the likelihoods ran; computed here
+        where no worker took them or the worker failed)."""
+        if self.done is None:
+            loglik = None
+            if self.future is not None:
+                try:
+                    loglik = self.future.result()
+                except Exception:  # noqa: BLE001 - a lost worker: the likelihoods are computed here
+                    loglik = None
+            if loglik is None:
+                inputs = self.inputs
+                loglik = reml_loglik(inputs["u"], inputs["X"], *inputs["grid"].T)[0]
+            self.done = _long_run_from(_posterior_from(self.inputs, loglik, self.seed), self.inputs, self.level)
+        return self.done
 
 
 def long_run(margins, *, level: float = 0.95, seed: int = 0, design: np.ndarray | None = None) -> LongRun:
@@ -678,16 +718,36 @@ def long_run(margins, *, level: float = 0.95, seed: int = 0, design: np.ndarray 
     (:func:`design_features`); their effect on the margins is part of the procedure, not
     of its sampling uncertainty.
     """
+    return long_run_soon(margins, level=level, seed=seed, design=design).result()
+
+
+def long_run_soon(margins, *, level: float = 0.95, seed: int = 0, design: np.ndarray | None = None,
+                  submit=None) -> PendingLongRun:
+    """:func:`long_run` of the same arguments, its restricted likelihoods started by
+    ``submit(fn)`` (:meth:`~modelgen.runtime.executor.Executor.submit`: a future, or None to
+    compute them in :meth:`PendingLongRun.result`); the normal scores and everything after
+    the likelihoods are computed in this process, so a worker needs no ``scipy.special``."""
     x = np.asarray(margins, dtype=np.float64).ravel()
     keep = np.isfinite(x)
     x = x[keep]
     n = int(x.size)
-    p = float(np.mean(x < 0.0)) if n else float("nan")
-    nan = float("nan")
     if n < MIN_APPLICATIONS:
-        return LongRun(p, nan, nan, nan, level, n, nan, nan, available=False,
-                       reason=f"fewer than {MIN_APPLICATIONS} usable applications")
-    post = posterior(x, None if design is None else np.asarray(design, dtype=np.float64)[keep], seed)
+        p = float(np.mean(x < 0.0)) if n else float("nan")
+        nan = float("nan")
+        return PendingLongRun(LongRun(p, nan, nan, nan, level, n, nan, nan, available=False,
+                                      reason=f"fewer than {MIN_APPLICATIONS} usable applications"))
+    inputs = _posterior_inputs(x, None if design is None else np.asarray(design, dtype=np.float64)[keep])
+    future = None
+    if submit is not None:
+        from functools import partial
+
+        future = submit(partial(reml_loglik_task, inputs["u"], inputs["X"], inputs["grid"]))
+    return PendingLongRun(None, inputs, future, level, seed)
+
+
+def _long_run_from(post: dict, inputs: dict, level: float) -> LongRun:
+    """The :class:`LongRun` of a record's posterior over the model grid (:func:`posterior`)."""
+    p, n = inputs["p"], inputs["n"]
     V, w, q = post["variance"], post["weight"], post["q"]
     ts, ss, tl, sl = post["grid"].T
     best, factor = post["best"], post["threshold_factor"]

@@ -456,18 +456,15 @@ def _mark_without_scale(records: list[AppRecord], scale: np.ndarray) -> None:
             rec.reason = "no scale factor: the application's mean matched quantity is not positive"
 
 
-def _sequence_result(future) -> longrun.LongRun | None:
-    """The result of a sequence-model future (:func:`_run` starts each model's
-    :func:`.longrun.long_run_task` in a worker process where the executor has one to spare, its
-    workers idle once the fits are done, so it runs while this process summarises: the
-    statistics stage's largest cost, 0.2 s per model); None (computed here instead) where
-    there is none or its worker failed (the same function: the same numbers)."""
-    if future is None:
-        return None
-    try:
-        return future.result()
-    except Exception:  # noqa: BLE001 - a lost worker: the sequence model is computed in this process
-        return None
+def _sequence_result(sequence) -> longrun.LongRun | None:
+    """The result of a model's sequence model (:func:`.longrun.long_run_soon`, which :func:`_run`
+    starts with the restricted likelihoods of its grid models in a worker process where the
+    executor has one to spare, its workers idle once the fits are done: the statistics stage's
+    largest cost, 0.2 s per model, runs while this process summarises; the worker needs no
+    scipy.special, which this process has imported during the fits), or None (computed by
+    :func:`.sampling.interval`) where there is none. A worker that failed: the likelihoods are
+    computed here (the same function: the same numbers)."""
+    return None if sequence is None else sequence.result()
 
 
 def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | None = None,
@@ -477,7 +474,7 @@ def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | No
     ``block``: the model's block length and the series that set it
     (:func:`model_block_length`); None chooses it from this model's curves alone. ``design``
     (n, k): the applications' design covariates for the sequence model (:func:`.longrun.design_features`);
-    ``sequence``: a future of that sequence model (:func:`_sequence_result`), or None."""
+    ``sequence``: its pending sequence model (:func:`.longrun.long_run_soon`), or None."""
     valid = np.isfinite(ms.nominal)
     g = ms.grid
     fuzzy_entry = _fuzzy_summary(g, ms.values[valid])
@@ -833,9 +830,11 @@ def _run(data, columns, plan: StudyPlan, evaluators: dict, executor: Executor, s
             ms.source, ms.prepared = plan.models[n].source, laws[n]
         _require_usable(studies, path)       # before any figure of them is drawn
         stages.publish("studies", studies)   # figures that need only these are drawn meanwhile
-    sequences = {n: executor.submit(functools.partial(longrun.long_run_task, ms.nominal, options.ci_level,
-                                                      options.seed, design)) for n, ms in studies.items()}
     with stages.stage("statistics"):
+        # each model's sequence model: its restricted likelihoods in a worker where one is
+        # spare, while this process summarises (the scores it needs scipy.special for, here)
+        sequences = {n: longrun.long_run_soon(ms.nominal, level=options.ci_level, seed=options.seed, design=design,
+                                              submit=executor.submit) for n, ms in studies.items()}
         summaries = {n: _summarise(ms, options, model_block_length(ms, options), design, sequences[n])
                      for n, ms in studies.items()}
         for n, ms in studies.items():
