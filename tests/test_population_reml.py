@@ -138,3 +138,24 @@ def test_restricted_likelihood_value_without_its_gradient_is_the_textbook_criter
     expected, m = _restricted_ll_by_hand(y, C, S)
     np.testing.assert_allclose(_marginal_log_likelihood(groups, m, S, reml=True), expected, rtol=1e-12)
     assert _restricted_logdet(groups, S) == _restricted(groups, S)[0]
+
+
+def test_posteriors_under_replicates_share_the_estimates_information():
+    # the replicates' posteriors reuse one estimate_information (it depends on the population
+    # only through its log components): the same numbers as posteriors() of each replicate, and
+    # the conditional of the joint Gaussian for a complete application
+    from modelgen.identify.population import (estimate_information, posteriors_from, replicate_populations)
+
+    y, C = _incomplete(seed=8, n=30)
+    pop = fit_population(y, C, log=[False] * 3)
+    reps = replicate_populations(y, C, pop, n_replicates=4, seed=3)
+    info = estimate_information(y, C, pop.log)
+    for r in [pop, *reps]:
+        a, b = posteriors(r, y, C, borrow_all=True), posteriors_from(r, info, borrow_all=True)
+        for u, v in ((a.mean, b.mean), (a.cov, b.cov), (a.observed, b.observed), (a.usable, b.usable)):
+            np.testing.assert_array_equal(u, v)
+    i = int(np.flatnonzero(np.isfinite(y).all(axis=1))[0])
+    S, m = pop.cov, pop.mean
+    gain = S @ np.linalg.inv(S + C[i])
+    np.testing.assert_allclose(posteriors_from(pop, info).mean[i], m + gain @ (y[i] - m), rtol=1e-9)
+    np.testing.assert_allclose(posteriors_from(pop, info).cov[i], S - gain @ S, rtol=1e-8, atol=1e-12)

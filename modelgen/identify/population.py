@@ -41,8 +41,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Population", "Posteriors", "fit_population", "posteriors", "pool", "replicate_populations",
-           "share_given_data", "with_accuracy_floor"]
+__all__ = ["Population", "Posteriors", "estimate_information", "fit_population", "posteriors", "posteriors_from",
+           "pool", "replicate_populations", "share_given_data", "with_accuracy_floor"]
 
 #: relative floor on the population variance of a component (keeps S invertible when the
 #: estimates explain the whole spread)
@@ -436,10 +436,26 @@ def posteriors(population: Population, estimates, covariances, borrow_all=False)
     ``borrow_all``: bool, or (n,) bool per application: applications that determine no
     component get the population itself, ``N(mean, cov)`` (otherwise they have no
     posterior, ``usable`` False)."""
+    return posteriors_from(population, estimate_information(estimates, covariances, population.log), borrow_all)
+
+
+def estimate_information(estimates, covariances, log) -> tuple:
+    """What the applications' estimates say in the transformed space of the components
+    ``log`` (p,) bool: ``(observed (n, p) bool, A (n, p, p), b (n, p))``, the information
+    matrices and vectors of :func:`_information`. It depends on the population only through
+    ``log``: the posteriors under several populations of the same components (the
+    replicates of :func:`replicate_populations`) share it (:func:`posteriors_from`)."""
     x = np.atleast_2d(np.asarray(estimates, dtype=np.float64))
-    y, Cz = transform(x, covariances, population.log)
+    y, Cz = transform(x, covariances, np.asarray(log, dtype=bool))
     obs = observed_components(y, Cz)
     A, b = _information(y, Cz, obs)
+    return obs, A, b
+
+
+def posteriors_from(population: Population, information: tuple, borrow_all=False) -> Posteriors:
+    """:func:`posteriors` from the estimates' :func:`estimate_information` (computed with
+    ``population.log``): the same numbers."""
+    obs, A, b = information
     mu, V = _posterior(A, b, population.mean, population.cov)
     usable = obs.any(axis=1) | np.broadcast_to(np.asarray(borrow_all, dtype=bool), obs.shape[:1])
     mu[~usable] = np.nan

@@ -219,7 +219,8 @@ def _population_posteriors(x, C, enter, pooled, labels, log, known=None, executo
     ``borrow`` (n,) bool: applications that get the population itself as their posterior
     where their own data determine no component (None: none). ``seed``: the replicates'
     resamples (int or tuple of ints, :func:`~modelgen.identify.population.replicate_populations`)."""
-    from ..identify.population import fit_population, posteriors, replicate_populations, with_accuracy_floor
+    from ..identify.population import (estimate_information, fit_population, posteriors_from, replicate_populations,
+                                       with_accuracy_floor)
     from ..runtime.executor import map_or_here
 
     j = np.flatnonzero(pooled)
@@ -245,22 +246,28 @@ def _population_posteriors(x, C, enter, pooled, labels, log, known=None, executo
         cov[np.ix_(np.arange(n), j, j)] = pcov
         return mean, cov
 
-    post = posteriors(pop, xj, Cj, borrow_all=borrow)
+    # what the estimates say (their information in the pooled space) depends on the population
+    # only through its log components, the same for the replicates: computed once, not per
+    # replicate (default study: the 20 replicates' posteriors took 0.15-0.17 s CPU, 0.04 s now)
+    info = estimate_information(xj, Cj, pop.log)
+    post = posteriors_from(pop, info, borrow_all=borrow)
     own = full(*post.natural(pop.log))                    # in the pooled space
-    tasks = [(r, xj, Cj, borrow) for r in replicas]
+    tasks = [(r, info if np.array_equal(r.log, pop.log) else estimate_information(xj, Cj, r.log), borrow)
+             for r in replicas]
     natural = map_or_here(executor, _natural_posteriors, tasks)
     return pop, replicas, post, own, [full(*pair) for pair in natural]
 
 
 def _natural_posteriors(task: tuple) -> tuple:
     """Every application's posterior (mean, cov) in natural units under one population
-    replicate (an executor task: the same numbers wherever it runs)."""
-    from ..identify.population import posteriors
+    replicate, from the estimates' information (an executor task: the same numbers
+    wherever it runs)."""
+    from ..identify.population import posteriors_from
     from ..runtime.blas import blas_threads
 
-    population, xj, Cj, borrow = task
+    population, info, borrow = task
     with blas_threads(1):
-        return posteriors(population, xj, Cj, borrow_all=borrow).natural(population.log)
+        return posteriors_from(population, info, borrow_all=borrow).natural(population.log)
 
 
 def _pooling_space(records: list, names: tuple, library, bounds: dict | None = None):
