@@ -33,11 +33,31 @@ _COMMANDS = {
 }
 
 
+# command name -> the first paragraph of its help (what ``modelgen --help`` lists), so that the
+# list needs no command's module (tests check them against the commands' own help)
+_SUMMARIES = {
+    "cea": "Eigenvalues of the matrix model MODEL (a .toml path) in a region of the complex plane.",
+    "data": "Tribometer measurement files: check, summarise, plot, synthesise.",
+    "docs": "Render the derived-equations page of MODELS (names or .toml paths; default: all shipped).",
+    "fit": "Fit the friction law of MODEL to each application; write OUT/parameters.csv.",
+    "generate": "Re-emit generated/<model>/ (NumPy module, C source and header) for MODELS (default: all shipped).",
+    "run": "Probability of stability of the brake model per friction model, as a fuzzy number.",
+    "simulate": "Simulate the friction law of the law file LAW along the inputs of --inputs.",
+}
+
+
 class _LazyGroup(click.Group):
     """Imports a command's module only when that command is used (fast ``--help``)."""
 
     def list_commands(self, ctx):
         return sorted(_COMMANDS)
+
+    def format_commands(self, ctx, formatter):
+        """The command list of ``--help`` from :data:`_SUMMARIES`, formatted by click as from the
+        commands themselves: importing every command's module for it (``cea``'s FE solver with
+        scipy.linalg among them) made ``modelgen --help`` 0.5-0.8 s of imports."""
+        stand_ins = {name: click.Command(name, help=_SUMMARIES[name]) for name in self.list_commands(ctx)}
+        click.Group(commands=stand_ins).format_commands(ctx, formatter)
 
     def get_command(self, ctx, name):
         module_name = _COMMANDS.get(name)
