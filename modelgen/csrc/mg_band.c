@@ -5,13 +5,42 @@
  * ab: the lower band form of scipy.linalg.solveh_banded(lower=True), (3, n) row-major:
  *     ab[0][i] = A[i][i], ab[1][i] = A[i+1][i], ab[2][i] = A[i+2][i].
  * b:  (n, nrhs) row-major, overwritten by the solution.
- * work: 3 n doubles (the Cholesky factor).
+ * work: 4 n doubles (the Cholesky factor and the reciprocals of its diagonal).
  * Returns 0, or j + 1 when the leading minor of order j + 1 is not positive (nothing
- * is then overwritten in b). */
+ * is then overwritten in b).
+ *
+ * Vectorisation keeps every number: the loops that vectorise (the diffusivities, the systems'
+ * assembly, the reciprocals of the factor's diagonal, the derivative) are element-wise, and
+ * a vector square root, division, product or sum is the scalar one's IEEE result per lane;
+ * no reduction is reordered (no -ffast-math) and no product is fused into a multiply-add
+ * (ISO C mode: contraction off; the AVX2 clones have no FMA). GCC vectorises them at -O3
+ * (its -O2 cost model leaves these loops scalar); on x86-64 each entry point has an AVX2
+ * clone, taken where the CPU has AVX2 (__builtin_cpu_supports), else the baseline code. */
+
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC optimize("O3")
+#endif
+#ifdef __clang__
+#pragma STDC FP_CONTRACT OFF
+#endif
 
 #include <math.h>
 
-long mg_pentadiag_factor(long n, const double *ab, double *work)
+#if (defined(__GNUC__) || defined(__clang__)) && defined(__x86_64__)
+#define MG_AVX2 1
+#define MG_INLINE static inline __attribute__((always_inline))
+/* name(...) calls name_avx2 (the body compiled for AVX2) where the CPU has it, else name_base */
+#define MG_DISPATCH(ret, name, params, args) \
+    __attribute__((target("avx2"))) static ret name##_avx2 params { return name##_body args; } \
+    static ret name##_base params { return name##_body args; } \
+    ret name params { return __builtin_cpu_supports("avx2") ? name##_avx2 args : name##_base args; }
+#else
+#define MG_INLINE static inline
+#define MG_DISPATCH(ret, name, params, args) ret name params { return name##_body args; }
+#endif
+
+/* work: 4 n doubles: L[j][j], L[j+1][j], L[j+2][j] and 1 / L[j][j] (the substitutions' factors) */
+MG_INLINE long mg_pentadiag_factor_body(long n, const double *ab, double *work)
 {
     const double *a0 = ab, *a1 = ab + n, *a2 = ab + 2 * n;
     double *d = work, *l1 = work + n, *l2 = work + 2 * n;   /* L[j][j], L[j+1][j], L[j+2][j] */
@@ -27,19 +56,61 @@ long mg_pentadiag_factor(long n, const double *ab, double *work)
         l1[j] = j + 1 < n ? (a1[j] - q * p1) / r : 0.0;
         l2[j] = j + 2 < n ? a2[j] / r : 0.0;
     }
+    double *inv = work + 3 * n;                               /* off the factor's chain: vectorised */
+    for (long j = 0; j < n; ++j)
+        inv[j] = 1.0 / d[j];
     return 0;
 }
 
-/* The two triangular sweeps with the factor of mg_pentadiag_factor (work, 3 n doubles):
- * b (n, nrhs) row-major overwritten by the solution. */
+MG_DISPATCH(long, mg_pentadiag_factor, (long n, const double *ab, double *work), (n, ab, work))
+
+/* One right-hand side: the sweeps of the general loop below, the same operations, with the
+ * two previous unknowns in registers instead of a store and a load per row. n >= 2. */
+static void substitute_one(long n, const double *l1, const double *l2, const double *inv, double *b)
+{
+    double x2 = b[0] * inv[0], x1;
+    b[0] = x2;
+    x1 = (b[1] - l1[0] * x2) * inv[1];
+    b[1] = x1;
+    for (long j = 2; j < n; ++j) {                            /* L y = b */
+        double v = b[j];
+        v -= l1[j - 1] * x1;
+        v -= l2[j - 2] * x2;
+        v = v * inv[j];
+        b[j] = v;
+        x2 = x1;
+        x1 = v;
+    }
+    x2 = b[n - 1] * inv[n - 1];                               /* L^T x = y */
+    b[n - 1] = x2;
+    x1 = (b[n - 2] - l1[n - 2] * x2) * inv[n - 2];
+    b[n - 2] = x1;
+    for (long j = n - 3; j >= 0; --j) {
+        double v = b[j];
+        v -= l1[j] * x1;
+        v -= l2[j] * x2;
+        v = v * inv[j];
+        b[j] = v;
+        x2 = x1;
+        x1 = v;
+    }
+}
+
+/* The two triangular sweeps with the factor of mg_pentadiag_factor (work, 4 n doubles):
+ * b (n, nrhs) row-major overwritten by the solution. Each row is multiplied by the stored
+ * 1 / L[j][j], the number the division 1.0 / d[j] gives. */
 void mg_pentadiag_substitute(long n, long nrhs, const double *work, double *b)
 {
-    const double *d = work, *l1 = work + n, *l2 = work + 2 * n;
+    const double *l1 = work + n, *l2 = work + 2 * n, *d = work + 3 * n;
+    if (nrhs == 1 && n >= 2) {
+        substitute_one(n, l1, l2, d, b);
+        return;
+    }
     for (long j = 0; j < n; ++j) {                            /* L y = b */
         double *x = b + j * nrhs;
         const double *x1 = j >= 1 ? b + (j - 1) * nrhs : 0;
         const double *x2 = j >= 2 ? b + (j - 2) * nrhs : 0;
-        double c1 = j >= 1 ? l1[j - 1] : 0.0, c2 = j >= 2 ? l2[j - 2] : 0.0, inv = 1.0 / d[j];
+        double c1 = j >= 1 ? l1[j - 1] : 0.0, c2 = j >= 2 ? l2[j - 2] : 0.0, inv = d[j];
         for (long k = 0; k < nrhs; ++k) {
             double v = x[k];
             if (x1) v -= c1 * x1[k];
@@ -51,7 +122,7 @@ void mg_pentadiag_substitute(long n, long nrhs, const double *work, double *b)
         double *x = b + j * nrhs;
         const double *x1 = j + 1 < n ? b + (j + 1) * nrhs : 0;
         const double *x2 = j + 2 < n ? b + (j + 2) * nrhs : 0;
-        double c1 = l1[j], c2 = l2[j], inv = 1.0 / d[j];
+        double c1 = l1[j], c2 = l2[j], inv = d[j];
         for (long k = 0; k < nrhs; ++k) {
             double v = x[k];
             if (x1) v -= c1 * x1[k];
@@ -158,7 +229,7 @@ long mg_pentadiag_noise_band(long n, const double *ab, const double *w, double *
  * status[s]: 0, or j + 1 when the leading minor of order j + 1 of signal s's system is not
  * positive (x[s] and grad[s] are then not written; ab[s] is). Returns the number of such
  * signals. */
-static long tvr_group(long m, const long *n, const double *par, const double *const *u, const double *const *rhs,
+MG_INLINE long tvr_group(long m, const long *n, const double *par, const double *const *u, const double *const *rhs,
                   const double *const *fw, double *const *ab, double *const *x, double *const *grad,
                   double *const *work, long *status)
 {
@@ -214,17 +285,26 @@ static long tvr_group(long m, const long *n, const double *par, const double *co
             l2[j] = j + 2 < ns ? a2[j] / rt : 0.0;
         }
     }
+    for (long s = 0; s < m; ++s) {                            /* 1 / d, off the factors' chains */
+        if (status[s])
+            continue;
+        const long ns = n[s];
+        const double *d = work[s];
+        double *inv = work[s] + 3 * ns;                       /* over q, no longer needed */
+        for (long j = 0; j < ns; ++j)
+            inv[j] = 1.0 / d[j];
+    }
     for (long j = 0; j < nmax; ++j) {                         /* L y = b */
         for (long s = 0; s < m; ++s) {
             const long ns = n[s];
             if (j >= ns || status[s])
                 continue;
-            const double *d = work[s], *l1 = work[s] + ns, *l2 = work[s] + 2 * ns;
+            const double *l1 = work[s] + ns, *l2 = work[s] + 2 * ns, *inv = work[s] + 3 * ns;
             double *xs = x[s];
             double v = xs[j];
             if (j >= 1) v -= l1[j - 1] * xs[j - 1];
             if (j >= 2) v -= l2[j - 2] * xs[j - 2];
-            xs[j] = v * (1.0 / d[j]);
+            xs[j] = v * inv[j];
         }
     }
     for (long k = 0; k < nmax; ++k) {                         /* L^T x = y, from the last row of each */
@@ -233,12 +313,12 @@ static long tvr_group(long m, const long *n, const double *par, const double *co
             if (k >= ns || status[s])
                 continue;
             const long j = ns - 1 - k;
-            const double *d = work[s], *l1 = work[s] + ns, *l2 = work[s] + 2 * ns;
+            const double *l1 = work[s] + ns, *l2 = work[s] + 2 * ns, *inv = work[s] + 3 * ns;
             double *xs = x[s];
             double v = xs[j];
             if (j + 1 < ns) v -= l1[j] * xs[j + 1];
             if (j + 2 < ns) v -= l2[j] * xs[j + 2];
-            xs[j] = v * (1.0 / d[j]);
+            xs[j] = v * inv[j];
         }
     }
     for (long s = 0; s < m; ++s) {                            /* the derivative */
@@ -261,9 +341,9 @@ static long tvr_group(long m, const long *n, const double *par, const double *co
 #define MG_TVR_GROUP 4
 #endif
 
-long mg_tvr_steps(long m, const long *n, const double *par, const double *const *u, const double *const *rhs,
-                  const double *const *fw, double *const *ab, double *const *x, double *const *grad,
-                  double *const *work, long *status)
+MG_INLINE long mg_tvr_steps_body(long m, const long *n, const double *par, const double *const *u,
+                                 const double *const *rhs, const double *const *fw, double *const *ab,
+                                 double *const *x, double *const *grad, double *const *work, long *status)
 {
     /* groups of MG_TVR_GROUP signals: enough independent chains to overlap, few enough that
      * their rows stay in the cache */
@@ -275,6 +355,11 @@ long mg_tvr_steps(long m, const long *n, const double *par, const double *const 
     }
     return failed;
 }
+
+MG_DISPATCH(long, mg_tvr_steps, (long m, const long *n, const double *par, const double *const *u,
+                                 const double *const *rhs, const double *const *fw, double *const *ab,
+                                 double *const *x, double *const *grad, double *const *work, long *status),
+            (m, n, par, u, rhs, fw, ab, x, grad, work, status))
 
 
 /* The sum of squares of each column of a row-major (m, k) matrix x, accumulated row by row

@@ -127,7 +127,7 @@ def solve_banded(ab: np.ndarray, b: np.ndarray) -> np.ndarray:
     n = a.shape[1]
     if x.shape[0] != n or x.ndim > 2:
         return solveh_banded(ab, b, lower=True, check_finite=False)
-    work = np.empty(3 * n)
+    work = np.empty(4 * n)
     if fn(n, 1 if x.ndim == 1 else x.shape[1], a.ctypes.data, x.ctypes.data, work.ctypes.data):
         return solveh_banded(ab, b, lower=True, check_finite=False)
     return x
@@ -150,7 +150,7 @@ def _shared_quadratic(n: int, scale: float) -> tuple[np.ndarray, np.ndarray | No
     ab.flags.writeable = False
     fns = _band_library()
     if "mg_pentadiag_factor" in fns and "mg_pentadiag_substitute" in fns:
-        work = np.empty(3 * n)
+        work = np.empty(4 * n)         # the factor and the reciprocals of its diagonal
         if not fns["mg_pentadiag_factor"](n, ab.ctypes.data, work.ctypes.data):
             return ab, work
     return ab, None
@@ -172,7 +172,7 @@ def _quadratic_system(n: int, scale: float, w: np.ndarray | None) -> np.ndarray:
 def _substitute(work: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The solution for ``b`` (n,) or (n, k) with a stored factor (``mg_pentadiag_substitute``)."""
     x = np.array(b, dtype=np.float64, order="C")
-    n = work.size // 3
+    n = work.size // 4
     _band_library()["mg_pentadiag_substitute"](n, 1 if x.ndim == 1 else x.shape[1], work.ctypes.data,
                                                x.ctypes.data)
     return x
