@@ -542,29 +542,21 @@ def _iterate(runs: list) -> None:
 
 def _compiled_steps(fn, runs: list) -> None:
     """One step of every run by one call of ``mg_tvr_steps`` (``csrc/mg_band.c``); a run
-    whose system is not positive definite is solved by LAPACK, as :func:`solve_banded` does."""
+    whose system is not positive definite is solved by LAPACK, as :func:`solve_banded` does.
+    Each run's buffers and their addresses are made at its first step; a step passes them
+    as one (7, m) table (a profile of a warm study: the per-step lists of addresses, read
+    through ``ndarray.ctypes`` each time, cost a third of the compiled work)."""
     m = len(runs)
     for r in runs:
         if r.buffers is None:
-            n = r.n
-            ab, work = np.empty((3, n)), np.empty(4 * n + 2)
-            xs, gs = (np.empty(n), np.empty(n)), (np.empty(n), np.empty(n))
-            r.buffers = (ab, work, xs, gs)
-            r.par = (r.dt, r.dt * r.dt, r.dt**4, r.eps, r.stencil, 2.0 * r.dt)
-            r.fw_c = None if r.fw is None else np.ascontiguousarray(r.fw, dtype=np.float64)
-            r.static = (r.rhs.ctypes.data, 0 if r.fw_c is None else r.fw_c.ctypes.data, ab.ctypes.data,
-                        work.ctypes.data)
+            _step_buffers(r)
     sizes = np.array([r.n for r in runs], dtype=np.int64)
     par = np.array([r.par for r in runs], dtype=np.float64)
     slot = [r.it % 2 for r in runs]
-    u = np.array([r.u.ctypes.data for r in runs], dtype=np.uintp)
-    static = np.array([r.static for r in runs], dtype=np.uintp)
-    x = np.array([r.buffers[2][k].ctypes.data for r, k in zip(runs, slot)], dtype=np.uintp)
-    grad = np.array([r.buffers[3][k].ctypes.data for r, k in zip(runs, slot)], dtype=np.uintp)
-    rhs, fw, ab, work = (np.ascontiguousarray(static[:, i]) for i in range(4))
+    table = np.array([(r.u_address, *r.static, *r.slots[k]) for r, k in zip(runs, slot)], dtype=np.uintp).T.copy()
     status = np.zeros(m, dtype=np.int64)
-    fn(m, sizes.ctypes.data, par.ctypes.data, u.ctypes.data, rhs.ctypes.data, fw.ctypes.data, ab.ctypes.data,
-       x.ctypes.data, grad.ctypes.data, work.ctypes.data, status.ctypes.data)
+    u, rhs, fw, ab, work, x, grad = (row.ctypes.data for row in table)
+    fn(m, sizes.ctypes.data, par.ctypes.data, u, rhs, fw, ab, x, grad, work, status.ctypes.data)
     for r, k, bad in zip(runs, slot, status.tolist()):
         if bad:
             try:
@@ -573,8 +565,24 @@ def _compiled_steps(fn, runs: list) -> None:
                 r.error, r.done = exc, True
                 continue
             r.advance(u_new, _gradient(u_new, r.dt))
+            r.u_address = u_new.ctypes.data
         else:
             r.advance(r.buffers[2][k], r.buffers[3][k])
+            r.u_address = r.slots[k][0]
+
+
+def _step_buffers(r) -> None:
+    """A run's buffers for ``mg_tvr_steps`` (system, work, two iterates and derivatives:
+    one is written while the other is the input) and their addresses."""
+    n = r.n
+    ab, work = np.empty((3, n)), np.empty(4 * n + 2)
+    xs, gs = (np.empty(n), np.empty(n)), (np.empty(n), np.empty(n))
+    r.buffers = (ab, work, xs, gs)
+    r.par = (r.dt, r.dt * r.dt, r.dt**4, r.eps, r.stencil, 2.0 * r.dt)
+    r.fw_c = None if r.fw is None else np.ascontiguousarray(r.fw, dtype=np.float64)
+    r.static = (r.rhs.ctypes.data, 0 if r.fw_c is None else r.fw_c.ctypes.data, ab.ctypes.data, work.ctypes.data)
+    r.slots = tuple((x.ctypes.data, g.ctypes.data) for x, g in zip(xs, gs))
+    r.u_address = r.u.ctypes.data
 
 
 def differentiate(signal, dt: float, alpha: float, **options) -> np.ndarray:
