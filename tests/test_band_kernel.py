@@ -90,20 +90,3 @@ def test_compiled_steps_are_the_python_steps_to_the_last_bit(monkeypatch):
     assert sum(p[2].iterations for p in python) > 10
     for c, p in zip(compiled, python):
         assert c[0].tobytes() == p[0].tobytes() and c[1].tobytes() == p[1].tobytes() and c[2] == p[2]
-
-
-def test_noise_bands_at_once_are_each_noise_band_to_the_last_bit(monkeypatch):
-    rng = np.random.default_rng(9)
-    systems = [(_system(n, n), None if k % 2 else rng.uniform(0.0, 1.0, n))
-               for k, n in enumerate([3, 4, 250, 251, 1200, 9])]   # two groups of four, lengths differ
-    together = tvr.noise_bands(systems)
-    for band, (ab, w) in zip(together, systems):
-        assert band.tobytes() == tvr.noise_band(ab, w).tobytes()
-    bad = systems[4][0].copy()
-    bad[0, 100] = -1.0
-    with pytest.raises(np.linalg.LinAlgError):
-        tvr.noise_bands(systems[:4] + [(bad, None)])
-    monkeypatch.setattr(tvr, "_band_library", lambda: {})          # no compiler: the Python recursion
-    monkeypatch.setattr(tvr, "_noise_band_routine", lambda: None)
-    for band, python in zip(together, tvr.noise_bands(systems)):
-        np.testing.assert_allclose(python, band, rtol=1e-12, atol=1e-15 * np.abs(band).max())

@@ -154,113 +154,63 @@ long mg_pentadiag_solve(long n, long nrhs, const double *ab, double *b, double *
  *      out[2][i] = M[i][i+2] (0 for i >= n-2).
  * work: 6 n doubles. Returns 0, or j + 1 when the leading minor of order j + 1 is not
  * positive. */
-/* Row j of the differentiated factorisation (work as below); 0, or j + 1 when D_j <= 0. */
-MG_INLINE long noise_forward_row(long j, long n, const double *ab, const double *w, double *work)
+long mg_pentadiag_noise_band(long n, const double *ab, const double *w, double *out, double *work)
 {
     const double *a0 = ab, *a1 = ab + n, *a2 = ab + 2 * n;
     double *D = work, *l1 = work + n, *l2 = work + 2 * n;          /* D_j, L[j+1][j], L[j+2][j] */
     double *dD = work + 3 * n, *dl1 = work + 4 * n, *dl2 = work + 5 * n;   /* their b-derivatives */
-    double p1 = 0.0, p2 = 0.0, q = 0.0, D1 = 0.0, D2 = 0.0;
-    double dp1 = 0.0, dp2 = 0.0, dq = 0.0, dD1 = 0.0, dD2 = 0.0;
-    if (j >= 1) {
-        p1 = l1[j - 1]; dp1 = dl1[j - 1]; q = l2[j - 1]; dq = dl2[j - 1];
-        D1 = D[j - 1]; dD1 = dD[j - 1];
-    }
-    if (j >= 2) {
-        p2 = l2[j - 2]; dp2 = dl2[j - 2]; D2 = D[j - 2]; dD2 = dD[j - 2];
-    }
-    double d = a0[j] - D1 * p1 * p1 - D2 * p2 * p2;
-    if (!(d > 0.0))
-        return j + 1;
-    double dd = (w ? w[j] : 1.0) - dD1 * p1 * p1 - 2.0 * D1 * p1 * dp1 - dD2 * p2 * p2 - 2.0 * D2 * p2 * dp2;
-    double r = 1.0 / d;
-    D[j] = d;
-    dD[j] = dd;
-    if (j + 1 < n) {
-        double num = a1[j] - D1 * q * p1;
-        double dnum = -(dD1 * q * p1 + D1 * dq * p1 + D1 * q * dp1);
-        l1[j] = num * r;
-        dl1[j] = (dnum - l1[j] * dd) * r;
-    } else {
-        l1[j] = dl1[j] = 0.0;
-    }
-    if (j + 2 < n) {
-        l2[j] = a2[j] * r;
-        dl2[j] = -l2[j] * dd * r;
-    } else {
-        l2[j] = dl2[j] = 0.0;
-    }
-    return 0;
-}
-
-/* Z[i+1][i+1], Z[i+1][i+2], Z[i+2][i+2] and their derivatives, rolled up the rows */
-typedef struct { double z0a, z1a, z0b, dz0a, dz1a, dz0b; } noise_roll;
-
-MG_INLINE void noise_backward_row(long i, long n, const double *work, double *out, noise_roll *z)
-{
-    const double *D = work, *l1 = work + n, *l2 = work + 2 * n;
-    const double *dD = work + 3 * n, *dl1 = work + 4 * n, *dl2 = work + 5 * n;
     double *m0 = out, *m1 = out + n, *m2 = out + 2 * n;
-    double c1 = l1[i], c2 = l2[i], dc1 = dl1[i], dc2 = dl2[i];
-    double z2 = -(c1 * z->z1a + c2 * z->z0b);
-    double dz2 = -(dc1 * z->z1a + c1 * z->dz1a + dc2 * z->z0b + c2 * z->dz0b);
-    double z1 = -(c1 * z->z0a + c2 * z->z1a);
-    double dz1 = -(dc1 * z->z0a + c1 * z->dz0a + dc2 * z->z1a + c2 * z->dz1a);
-    double r = 1.0 / D[i];
-    double z0 = r - (c1 * z1 + c2 * z2);
-    double dz0 = -dD[i] * r * r - (dc1 * z1 + c1 * dz1 + dc2 * z2 + c2 * dz2);
-    m0[i] = -dz0;
-    m1[i] = -dz1;
-    m2[i] = -dz2;
-    z->z0b = z->z0a; z->dz0b = z->dz0a;
-    z->z0a = z0; z->dz0a = dz0;
-    z->z1a = z1; z->dz1a = dz1;
-}
-
-long mg_pentadiag_noise_band(long n, const double *ab, const double *w, double *out, double *work)
-{
     for (long j = 0; j < n; ++j) {
-        long bad = noise_forward_row(j, n, ab, w, work);
-        if (bad)
-            return bad;
-    }
-    noise_roll z = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
-    for (long i = n - 1; i >= 0; --i)
-        noise_backward_row(i, n, work, out, &z);
-    return 0;
-}
-
-/* mg_pentadiag_noise_band of m systems at once (system s: n[s], ab[s], w[s] or NULL, out[s],
- * work[s]; status[s] its return value), the same operations per system; the rows of
- * MG_NOISE_GROUP systems interleaved, so that their latency chains (a division per row
- * each way) overlap: a fit's columns. Returns the number of systems that failed. */
-#ifndef MG_NOISE_GROUP
-#define MG_NOISE_GROUP 4
-#endif
-
-long mg_pentadiag_noise_bands(long m, const long *n, const double *const *ab, const double *const *w,
-                              double *const *out, double *const *work, long *status)
-{
-    long failed = 0;
-    for (long g = 0; g < m; g += MG_NOISE_GROUP) {
-        const long k = m - g < MG_NOISE_GROUP ? m - g : MG_NOISE_GROUP;
-        long nmax = 0;
-        noise_roll z[MG_NOISE_GROUP];
-        for (long s = g; s < g + k; ++s) {
-            status[s] = 0;
-            nmax = n[s] > nmax ? n[s] : nmax;
-            z[s - g] = (noise_roll){0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+        double p1 = 0.0, p2 = 0.0, q = 0.0, D1 = 0.0, D2 = 0.0;
+        double dp1 = 0.0, dp2 = 0.0, dq = 0.0, dD1 = 0.0, dD2 = 0.0;
+        if (j >= 1) {
+            p1 = l1[j - 1]; dp1 = dl1[j - 1]; q = l2[j - 1]; dq = dl2[j - 1];
+            D1 = D[j - 1]; dD1 = dD[j - 1];
         }
-        for (long j = 0; j < nmax; ++j)
-            for (long s = g; s < g + k; ++s)
-                if (j < n[s] && !status[s] && (status[s] = noise_forward_row(j, n[s], ab[s], w[s], work[s])))
-                    ++failed;
-        for (long t = 0; t < nmax; ++t)                  /* from the last row of each */
-            for (long s = g; s < g + k; ++s)
-                if (t < n[s] && !status[s])
-                    noise_backward_row(n[s] - 1 - t, n[s], work[s], out[s], &z[s - g]);
+        if (j >= 2) {
+            p2 = l2[j - 2]; dp2 = dl2[j - 2]; D2 = D[j - 2]; dD2 = dD[j - 2];
+        }
+        double d = a0[j] - D1 * p1 * p1 - D2 * p2 * p2;
+        if (!(d > 0.0))
+            return j + 1;
+        double dd = (w ? w[j] : 1.0) - dD1 * p1 * p1 - 2.0 * D1 * p1 * dp1 - dD2 * p2 * p2 - 2.0 * D2 * p2 * dp2;
+        double r = 1.0 / d;
+        D[j] = d;
+        dD[j] = dd;
+        if (j + 1 < n) {
+            double num = a1[j] - D1 * q * p1;
+            double dnum = -(dD1 * q * p1 + D1 * dq * p1 + D1 * q * dp1);
+            l1[j] = num * r;
+            dl1[j] = (dnum - l1[j] * dd) * r;
+        } else {
+            l1[j] = dl1[j] = 0.0;
+        }
+        if (j + 2 < n) {
+            l2[j] = a2[j] * r;
+            dl2[j] = -l2[j] * dd * r;
+        } else {
+            l2[j] = dl2[j] = 0.0;
+        }
     }
-    return failed;
+    /* Z[i+1][i+1], Z[i+1][i+2], Z[i+2][i+2] and their derivatives, rolled up the rows */
+    double z0a = 0.0, z1a = 0.0, z0b = 0.0, dz0a = 0.0, dz1a = 0.0, dz0b = 0.0;
+    for (long i = n - 1; i >= 0; --i) {
+        double c1 = l1[i], c2 = l2[i], dc1 = dl1[i], dc2 = dl2[i];
+        double z2 = -(c1 * z1a + c2 * z0b);
+        double dz2 = -(dc1 * z1a + c1 * dz1a + dc2 * z0b + c2 * dz0b);
+        double z1 = -(c1 * z0a + c2 * z1a);
+        double dz1 = -(dc1 * z0a + c1 * dz0a + dc2 * z1a + c2 * dz1a);
+        double r = 1.0 / D[i];
+        double z0 = r - (c1 * z1 + c2 * z2);
+        double dz0 = -dD[i] * r * r - (dc1 * z1 + c1 * dz1 + dc2 * z2 + c2 * dz2);
+        m0[i] = -dz0;
+        m1[i] = -dz1;
+        m2[i] = -dz2;
+        z0b = z0a; dz0b = dz0a;
+        z0a = z0; dz0a = dz0;
+        z1a = z1; dz1a = dz1;
+    }
+    return 0;
 }
 
 /* One lagged-diffusivity step of TV smoothing (modelgen.identify.tvr.smooth) for m

@@ -41,7 +41,7 @@ import numpy as np
 
 from .dense import column_norms, eigh
 from .library import monomials
-from .tvr import gradient_matrix, noise_band, noise_bands, solve_banded
+from .tvr import gradient_matrix, noise_band, solve_banded
 
 __all__ = ["equation_error_meat", "library_slopes", "regressor_noise_bias", "regressor_noise_bias_sampled",
            "smoothed_noise_moments"]
@@ -234,12 +234,7 @@ def smoothed_noise_moments(H: np.ndarray, weights: np.ndarray | None, sigma: flo
     H⁻¹`` near the diagonal (:func:`.tvr.noise_band`): ``E[d_t²] = σ² M_tt`` and
     ``E[d_t (G d)_t] = σ² Σ_k G_tk M_kt`` (central differences: ``(M_t,t+1 − M_t-1,t) / 2dt``,
     one-sided with ``M_00, M_01, M_02`` at the ends)."""
-    return _moments_of_band(noise_band(H, None if weights is None else weights * weights), sigma, dt)
-
-
-def _moments_of_band(band: np.ndarray, sigma: float, dt: float):
-    """:func:`smoothed_noise_moments` from the band (3, n) of ``H⁻¹ W² H⁻¹``."""
-    m0, m1, m2 = band
+    m0, m1, m2 = noise_band(H, None if weights is None else weights * weights)
     n = m0.size
     g = np.empty(n)
     g[1:-1] = m1[1:-1] - m1[:-2]
@@ -265,10 +260,8 @@ def regressor_noise_bias(lib, values: dict, coefs: list, rows: np.ndarray, smoot
     corrected coefficients carry their noise amplified by this (de-attenuation), exactly.
     Returns ``(biases, jacobians)`` then. ``thetas``: the library matrices on ``values`` where
     already evaluated (None: evaluated here)."""
-    names = [name for name in smoothers if noise.get(name, 0.0) > 0 and name in values]
-    squared = [(H, None if w is None else w * w) for H, w in (smoothers[name] for name in names)]
-    bands = noise_bands(squared)                      # the columns' recursions interleaved
-    moments = {name: _moments_of_band(band, noise[name], dt) for name, band in zip(names, bands)}
+    moments = {name: smoothed_noise_moments(H, weights, noise[name], dt)
+               for name, (H, weights) in smoothers.items() if noise.get(name, 0.0) > 0 and name in values}
     return _bias_from_moments(lib, values, coefs, rows, moments, rcond, slopes, smoothers, noise, jacobian, thetas)
 
 

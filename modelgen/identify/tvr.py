@@ -65,7 +65,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["differentiate", "smooth", "smooth_many", "smooth_quadratic", "TVRInfo", "response", "gradient_matrix",
-           "solve_banded", "noise_band", "noise_bands"]
+           "solve_banded", "noise_band"]
 
 
 @functools.lru_cache(maxsize=1)
@@ -79,7 +79,6 @@ def _band_library() -> dict:
     # {} without a usable compiler: LAPACK (the same solution, slower at this bandwidth)
     fns = project_kernels("mg_band", {"mg_pentadiag_solve": [long, long] + [ptr] * 3,
                                       "mg_pentadiag_noise_band": [long] + [ptr] * 4,
-                                      "mg_pentadiag_noise_bands": [long] + [ptr] * 6,
                                       "mg_tvr_steps": [long] + [ptr] * 10,
                                       "mg_pentadiag_factor": [long] + [ptr] * 2,
                                       "mg_pentadiag_substitute": [long, long] + [ptr] * 2,
@@ -203,27 +202,6 @@ def noise_band(ab: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
     if fn(n, a.ctypes.data, None if w is None else w.ctypes.data, out.ctypes.data, work.ctypes.data):
         raise np.linalg.LinAlgError("the smoother's matrix is not positive definite")
     return out
-
-
-def noise_bands(systems) -> list:
-    """:func:`noise_band` of several systems ``[(ab, weights), ...]`` at once, the same
-    numbers: one compiled call whose recursions run interleaved, four systems at a time
-    (their latency chains, a division per row each way, overlap: a fit's columns). The
-    first system that is not positive definite raises ``numpy.linalg.LinAlgError``."""
-    fn = _band_library().get("mg_pentadiag_noise_bands")
-    if fn is None or _noise_band_routine() is None or len(systems) < 2:
-        return [noise_band(ab, w) for ab, w in systems]
-    arrays = [np.ascontiguousarray(ab, dtype=np.float64) for ab, _ in systems]
-    weights = [None if w is None else np.ascontiguousarray(w, dtype=np.float64) for _, w in systems]
-    sizes = np.array([a.shape[1] for a in arrays], dtype=np.int64)
-    outs = [np.empty((3, a.shape[1])) for a in arrays]
-    works = [np.empty(6 * a.shape[1]) for a in arrays]
-    pointers = np.array([[a.ctypes.data for a in arrays], [0 if w is None else w.ctypes.data for w in weights],
-                         [o.ctypes.data for o in outs], [k.ctypes.data for k in works]], dtype=np.uintp)
-    status = np.zeros(len(arrays), dtype=np.int64)
-    if fn(len(arrays), sizes.ctypes.data, *(pointers[i].ctypes.data for i in range(4)), status.ctypes.data):
-        raise np.linalg.LinAlgError("the smoother's matrix is not positive definite")
-    return outs
 
 
 def _noise_band_python(a: np.ndarray, w: np.ndarray | None) -> np.ndarray:
