@@ -366,6 +366,9 @@ def main():
     ap.add_argument("--ramp", action="store_true",
                     help="least-squares cells: also the candidate standard errors with the ramp's own variance "
                          "(slow_misfit.pool(..., ramp=True))")
+    ap.add_argument("--spectrum", choices=("white", "stationary"), default="white",
+                    help="the product's slow-misfit model (slow_misfit.pool(..., spectrum=...)); stationary: a "
+                         "candidate, not used by the fits")
     ap.add_argument("--applications", type=int, default=0,
                     help="applications per procedure (0: the cell's, 6 or 8)")
     ap.add_argument("--measured", choices=("rule", "fit"), default="rule",
@@ -391,7 +394,8 @@ def main():
                           decompose=extra and args.decompose,
                           slow_basis=args.slow_basis if extra and strategy == "output-error" else 0,
                           effective=as_measured, measured_fit=args.measured == "fit",
-                          process=args.process and extra, ramp=args.ramp and strategy != "equation-error")
+                          process=args.process and extra, ramp=args.ramp and strategy != "equation-error",
+                          spectrum=args.spectrum)
             print_cell(c, time.perf_counter() - t0)
             cells.append(c)
     if "shared" in only:

@@ -300,3 +300,71 @@ def test_ramp_variance_without_ramp_and_when_absorbed():
         fits.append(_Fit(J, y - J @ np.linalg.lstsq(J, y, rcond=None)[0], ("level", "slope")))
     u1, G11, levels, norm = _ramp_inputs([slow_misfit.statistics(f) for f in fits])
     assert slow_misfit.ramp_variance(u1, G11, levels, 2.0, norm) is None
+
+
+def _stationary_procedure(seed, n_apps, v, m=400, sigma=1.0):
+    """Linear applications whose slow error is generated in time: ``Σ_f a_f cos(π f s) +
+    b_f sin(π f s)`` at the 8 log-spaced frequencies of 0.25 … 8 cycles per application,
+    ``a_f, b_f`` of variance ``v / 8`` (flat per log frequency, total variance ``v``)."""
+    rng = np.random.default_rng(seed)
+    s = np.linspace(-1.0, 1.0, m)
+    fits = []
+    for _ in range(n_apps):
+        s0 = rng.uniform(-0.5, 0.5)
+        rise = (s + 1) * np.exp(-(s + 1) / rng.uniform(0.4, 1.2))
+        J = np.stack([np.ones(m), np.exp(-((s - s0) / 0.1) ** 2), rise], axis=1)
+        err = sum(np.sqrt(v / 8) * (rng.standard_normal() * np.cos(np.pi * f * s)
+                                    + rng.standard_normal() * np.sin(np.pi * f * s))
+                  for f in np.geomspace(0.25, 8.0, 8))
+        y = err + sigma * rng.standard_normal(m)
+        beta = np.linalg.lstsq(J, y, rcond=None)[0]
+        fits.append(_Fit(J, y - J @ beta, ("level", "peak", "rise")))
+    return fits
+
+
+def test_stationary_shape_is_the_waves_legendre_projection():
+    # independent: Gauss–Legendre quadrature of c_q = (2q + 1)/2 ∫ g P_q ds
+    x, w = np.polynomial.legendre.leggauss(200)
+    P = np.stack([np.polynomial.legendre.legval(x, np.eye(11)[q]) for q in range(1, 11)], axis=1)
+    S = np.zeros((10, 10))
+    for f in np.geomspace(0.25, 8.0, 8):
+        for g in (np.cos(np.pi * f * x), np.sin(np.pi * f * x)):
+            c = (2 * np.arange(1, 11) + 1) / 2 * (P.T @ (w * g))
+            S += np.outer(c, c) / 8
+    # (the code: least squares on a uniform grid of 4001 points; within its O(1/n) of the integral)
+    np.testing.assert_allclose(slow_misfit.stationary_shape(10), S, rtol=0, atol=2e-3 * S.max())
+    assert not np.allclose(S, np.diag(np.diag(S)), atol=0.05 * S.max())     # correlated degrees
+
+
+def test_stationary_pool_matches_independent_numpy_and_the_truth():
+    fits = _stationary_procedure(5, n_apps=300, v=0.5)
+    stats = [slow_misfit.statistics(f) for f in fits]
+    S = slow_misfit.stationary_shape(slow_misfit.DEGREE)
+    B = _legendre(400, slow_misfit.DEGREE)
+    # the documented moments with Σ G S G in place of Σ G G, by hand
+    x, y, null_parts = 0.0, 0.0, []
+    for f, st in zip(fits, stats):
+        J, r = f.solution_.J, f.solution_.r
+        G = B.T @ (np.eye(400) - J @ np.linalg.solve(J.T @ J, J.T)) @ B
+        u = B.T @ r
+        x = x + G @ S @ G
+        y = y + np.outer(u, u) - st["noise"][0] * G
+        null_parts.append(st["noise"][0] * G)
+    v_ind = np.sum(x * y) / np.sum(x * x)
+    null = np.sqrt(sum(2.0 * np.trace(x @ C @ x @ C) for C in null_parts)) / np.sum(x * x)
+    assert v_ind > 2.0 * null
+    pooled = slow_misfit.pool(stats, spectrum="stationary")["coefficient"]
+    np.testing.assert_allclose(pooled, v_ind * S, rtol=1e-7)
+    assert v_ind == pytest.approx(0.5, rel=0.25)               # the generator's variance
+    D = stats[0]["D"][0]
+    added = slow_misfit.added_covariance(stats[0], {"coefficient": pooled}, ["level", "peak", "rise"])
+    np.testing.assert_allclose(added, D @ (v_ind * S) @ D.T, rtol=1e-7)
+    # the white model (the fits') is a different estimate on the same data
+    assert not np.allclose(slow_misfit.pool(stats)["coefficient"], np.diag(pooled))
+    with pytest.raises(ValueError, match="spectrum"):
+        slow_misfit.pool(stats, spectrum="pink")
+
+
+def test_stationary_pool_without_slow_error_is_zero():
+    stats = [slow_misfit.statistics(f) for f in _stationary_procedure(6, n_apps=12, v=0.0)]
+    np.testing.assert_array_equal(slow_misfit.pool(stats, spectrum="stationary")["coefficient"], 0.0)

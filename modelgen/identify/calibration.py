@@ -346,7 +346,7 @@ def _se(est, names) -> np.ndarray:
 
 def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, twin: bool = True,
               decompose: bool = False, slow_basis: int = 0, effective=None, measured_fit: bool = False,
-              process: bool = False, ramp: bool = False) -> Cell:
+              process: bool = False, ramp: bool = False, spectrum: str = "white") -> Cell:
     """Fit every application of the procedures of ``seeds`` and (``twin``) of their
     noise-free twins (without: the target and the truth as measured are NaN).
 
@@ -365,7 +365,8 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
     that many Legendre polynomials (output error only); ``process``: also the standard errors
     with the generator's within-application error (:func:`model_error_covariance`, output
     error only); ``ramp``: also the product's standard errors with the ramp's own variance
-    (a candidate: ``slow_misfit.pool(..., ramp=True)``)."""
+    (a candidate: ``slow_misfit.pool(..., ramp=True)``); ``spectrum``: the product's slow
+    misfit model (``slow_misfit.pool(..., spectrum=...)``; ``white`` the fits')."""
     law = prepare(law)
     names = tuple(p for p in law.params if p not in law.fixed and p not in law.shared)
     rows = {k: [] for k in _ROWS}
@@ -388,7 +389,7 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
             mine.append((est.covariance_, slow_misfit.statistics(est)))
             _append(rows, gaps, *_application_row(est, law, strategy, names, context, i, still, slow_basis,
                                                   list(gaps), effective, measured_fit, process))
-        rows["se_estimated"].extend(_estimated_se(mine, law, names))
+        rows["se_estimated"].extend(_estimated_se(mine, law, names, spectrum=spectrum))
         nan = [[np.nan] * len(names)] * len(mine)
         rows["se_ramp"].extend(_estimated_se(mine, law, names, ramp=True) if ramp else nan)
         if progress:
@@ -401,13 +402,13 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
                 arrays["se_ramp"])
 
 
-def _estimated_se(fits: list, law, names, ramp: bool = False) -> list:
+def _estimated_se(fits: list, law, names, ramp: bool = False, spectrum: str = "white") -> list:
     """The standard errors of ``names`` the fit driver reports for one procedure's ``ok`` fits
     ``(covariance, slow-misfit statistics)``: each covariance with the procedure's estimated
     slow misfit added (:func:`.slow_misfit.pool`, :func:`.slow_misfit.added_covariance`;
     equation error, without statistics, keeps its own); ``ramp``: the pool's candidate with
-    the ramp's own variance."""
-    variances = slow_misfit.pool([s for _, s in fits], ramp=ramp)
+    the ramp's own variance; ``spectrum``: :func:`.slow_misfit.pool`'s."""
+    variances = slow_misfit.pool([s for _, s in fits], ramp=ramp, spectrum=spectrum)
     idx = [law.params.index(n) for n in names]
     out = []
     for cov, stat in fits:

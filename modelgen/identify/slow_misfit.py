@@ -39,12 +39,15 @@ keeps its noise-only covariance (docs/identification.md, *Standard errors*).
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from numpy.polynomial.legendre import legvander
 
 from .covariance import sensitivity
 
-__all__ = ["DEGREE", "SIGNIFICANCE", "statistics", "pool", "ramp_variance", "added_covariance", "apply", "KEY"]
+__all__ = ["DEGREE", "SIGNIFICANCE", "statistics", "pool", "ramp_variance", "added_covariance", "apply", "KEY",
+           "SPECTRA", "stationary_shape"]
 
 #: degrees of the slow basis (Legendre polynomials of degree 1 … DEGREE per output)
 DEGREE = 10
@@ -55,6 +58,12 @@ SIGNIFICANCE = 2.0
 ABSORBED = 1e-8
 #: the diagnostics key of an application's statistics
 KEY = "slow_misfit"
+#: :func:`pool`'s models of the slow error's coefficients: ``white`` (the fits': independent,
+#: one variance for every degree) and ``stationary`` (a candidate: a stationary error of flat
+#: spectrum over :data:`STATIONARY_BAND`, its coefficients correlated, :func:`stationary_shape`)
+SPECTRA = ("white", "stationary")
+#: the band of the ``stationary`` candidate, in cycles per application
+STATIONARY_BAND = (0.25, 8.0)
 
 
 def _legendre(times: np.ndarray, degree: int) -> np.ndarray:
@@ -136,7 +145,7 @@ def statistics(est, degree: int = DEGREE) -> dict | None:
             "noise": noise, "D": np.stack([D[:, b] for b in blocks]), "norm": np.stack([norm[b] for b in blocks])}
 
 
-def pool(stats: list, significance: float = SIGNIFICANCE, ramp: bool = False) -> dict:
+def pool(stats: list, significance: float = SIGNIFICANCE, ramp: bool = False, spectrum: str = "white") -> dict:
     """The procedure's slow-error variance per output, name -> (Q,) (one variance ``v`` for
     every degree), from the :func:`statistics` of its applications (None entries skipped):
     the method of moments over every entry of the summed second moments,
@@ -148,37 +157,59 @@ def pool(stats: list, significance: float = SIGNIFICANCE, ramp: bool = False) ->
 
     ``ramp`` (a candidate, not used by the fits: docs/identification.md, *The ramp's own
     variance*): the ramp (degree 1) gets its own variance (:func:`ramp_variance`), ``v`` is
-    that of degrees 2 … Q."""
+    that of degrees 2 … Q.
+
+    ``spectrum="stationary"`` (a candidate, not used by the fits: docs/identification.md, *A
+    stationary slow misfit*): the coefficients' covariance is ``v S`` with ``S`` of
+    :func:`stationary_shape`, not ``v I``; name -> (Q, Q) then, ``v`` the same moments with
+    ``Σ_a G S G`` in place of ``Σ_a G G``, kept where it exceeds ``significance`` null
+    standard errors, else 0 (a test)."""
+    if spectrum not in SPECTRA:
+        raise ValueError(f"spectrum: {spectrum!r} is not one of {', '.join(SPECTRA)}")
     stats = [s for s in stats if s is not None]
     if not stats:
         return {}
     out = {}
     for o, name in enumerate(stats[0]["outputs"]):
         mine = [s for s in stats if len(s["outputs"]) > o and s["outputs"][o] == name]
-        Q = mine[0]["degree"]
         G = np.stack([s["G"][o] for s in mine])                    # (n, Q, Q)
         noise = np.array([s["noise"][o] for s in mine])
         u = np.stack([s["u"][o] for s in mine])
-        if not ramp:
-            v = _block_variance(u, G, noise, significance)
-            if v is not None:
-                out[name] = np.full(Q, v)
-            continue
-        v = _block_variance(u[:, 1:], G[:, 1:, 1:], noise, significance) if Q > 1 else 0.0
-        norm = np.array([s["norm"][o][0] if "norm" in s else 0.0 for s in mine])
-        tau = ramp_variance(u[:, 0], G[:, 0, 0], noise, significance, norm)
-        if v is None and tau is None:
-            continue
-        out[name] = np.concatenate([[tau or 0.0], np.full(Q - 1, v or 0.0)])
+        v = _output_variance(u, G, noise, significance, ramp, spectrum, mine, o)
+        if v is not None:
+            out[name] = v
     return out
 
 
-def _block_variance(u: np.ndarray, G: np.ndarray, noise: np.ndarray, significance: float) -> float | None:
+def _output_variance(u, G, noise, significance: float, ramp: bool, spectrum: str, mine: list, o: int):
+    """One output's pooled variances (:func:`pool`): (Q,) per degree, or (Q, Q) for the
+    ``stationary`` spectrum; None where the moments say nothing."""
+    Q = u.shape[1]
+    if spectrum == "stationary":
+        shape = stationary_shape(Q)
+        v = _block_variance(u, G, noise, significance, shape)
+        return None if v is None else v * shape
+    if not ramp:
+        v = _block_variance(u, G, noise, significance)
+        return None if v is None else np.full(Q, v)
+    v = _block_variance(u[:, 1:], G[:, 1:, 1:], noise, significance) if Q > 1 else 0.0
+    norm = np.array([s["norm"][o][0] if "norm" in s else 0.0 for s in mine])
+    tau = ramp_variance(u[:, 0], G[:, 0, 0], noise, significance, norm)
+    if v is None and tau is None:
+        return None
+    return np.concatenate([[tau or 0.0], np.full(Q - 1, v or 0.0)])
+
+
+def _block_variance(u: np.ndarray, G: np.ndarray, noise: np.ndarray, significance: float,
+                    shape: np.ndarray | None = None) -> float | None:
     """One variance for the degrees of ``u`` (n, q), ``G`` (n, q, q) (their noise levels
-    ``noise`` (n,)): the moments of :func:`pool`, shrunk; None where ``Σ G G`` is 0."""
+    ``noise`` (n,)): the moments of :func:`pool`, shrunk; None where ``Σ G G`` is 0.
+    ``shape`` (q, q): the coefficients' covariance is ``v shape`` (``Σ G shape G`` in place
+    of ``Σ G G``) and the estimate is tested, not shrunk: kept where it exceeds
+    ``significance`` null standard errors, else 0."""
     C = G * noise[:, None, None]
     y = np.einsum("ai,aj->ij", u, u) - C.sum(axis=0)
-    x = np.einsum("aij,ajk->ik", G, G)
+    x = np.einsum("aij,ajk->ik", G, G) if shape is None else np.einsum("aij,jk,akl->il", G, shape, G)
     # var(uᵀ x u) = 2 tr(x C x C) for Gaussian u of covariance C, x symmetric
     xC = np.einsum("ij,ajk->aik", x, C)
     null = 2.0 * float(np.einsum("aij,aji->", xC, xC))
@@ -186,7 +217,30 @@ def _block_variance(u: np.ndarray, G: np.ndarray, noise: np.ndarray, significanc
     if not xx > 0:
         return None
     v = float(np.sum(x * y)) / xx
-    return max(v - significance * np.sqrt(max(null, 0.0)) / xx, 0.0)
+    se = np.sqrt(max(null, 0.0)) / xx
+    if shape is not None:
+        return v if v > significance * se else 0.0
+    return max(v - significance * se, 0.0)
+
+
+@lru_cache(maxsize=8)
+def stationary_shape(degree: int = DEGREE, band: tuple = STATIONARY_BAND, frequencies: int = 8) -> np.ndarray:
+    """(degree, degree): the covariance of the Legendre coefficients (degrees 1 … ``degree``, on
+    s in [-1, 1]) of ``Σ_f a_f cos(π f s) + b_f sin(π f s)``, ``a_f, b_f`` independent of
+    variance 1 / ``frequencies``, f at ``frequencies`` log-spaced points of ``band`` (cycles
+    per application): a stationary error of flat spectrum per log frequency and unit variance,
+    whose coefficients are correlated (a cycle is a few degrees that move together, partly
+    cancelling in the parameters), the coefficients by least squares on 4001 points of s."""
+    s = np.linspace(-1.0, 1.0, 4001)
+    V = legvander(s, degree)
+    out = np.zeros((degree, degree))
+    for f in np.geomspace(band[0], band[1], frequencies):
+        for wave in (np.cos(np.pi * f * s), np.sin(np.pi * f * s)):
+            c = np.linalg.lstsq(V, wave, rcond=None)[0][1:]
+            out += np.outer(c, c)
+    out /= frequencies
+    out.setflags(write=False)
+    return out
 
 
 def ramp_variance(u1: np.ndarray, g11: np.ndarray, noise: np.ndarray, significance: float = SIGNIFICANCE,
@@ -229,7 +283,8 @@ def ramp_variance(u1: np.ndarray, g11: np.ndarray, noise: np.ndarray, significan
 
 def added_covariance(stat: dict, variances: dict, params: list) -> np.ndarray:
     """``Σ_o D_o diag(v_o) D_oᵀ`` (n, n) in the order of ``params`` (the law's parameters;
-    those the fit did not free are 0)."""
+    those the fit did not free are 0); a (Q, Q) ``v_o`` (``pool(..., spectrum="stationary")``)
+    is the coefficients' covariance: ``D_o v_o D_oᵀ``."""
     n = len(params)
     out = np.zeros((n, n))
     idx = [params.index(name) for name in stat["params"]]
@@ -238,7 +293,7 @@ def added_covariance(stat: dict, variances: dict, params: list) -> np.ndarray:
         if v is None:
             continue
         D = stat["D"][o]
-        out[np.ix_(idx, idx)] += (D * v[None, :]) @ D.T
+        out[np.ix_(idx, idx)] += (D @ v if np.ndim(v) == 2 else D * v[None, :]) @ D.T
     return out
 
 
