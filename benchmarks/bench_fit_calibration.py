@@ -23,7 +23,9 @@ sets the product's standard errors (the fit driver's: each covariance with the s
 estimated from its procedure's own fits, :mod:`modelgen.identify.slow_misfit`) beside the
 noise-only ones and, with ``--process``, the generator's known process's; ``--ramp`` beside
 them the candidate with the ramp's own variance (not used by the fits: docs/identification.md,
-*The ramp's own variance*), ``--applications N`` procedures of N applications.
+*The ramp's own variance*), ``--applications N`` procedures of N applications, ``--spectrum
+white`` the product with the slow misfit's white model (the fits' before; *A stationary slow
+misfit*).
 
 Generators (every one carries the law's states over between applications; the
 rate-and-state law heals theta in the pauses, ``pause = "law"`` in its file):
@@ -52,7 +54,7 @@ Usage (from the repository root)::
 
     python benchmarks/bench_fit_calibration.py [--seeds 20] [--first-seed 1000] [--only ratestate,...]
         [--generators law,noise,drift,default] [--decompose] [--slow-basis 24] [--measured rule|fit]
-        [--ramp] [--applications 24]
+        [--ramp] [--applications 24] [--spectrum white]
 """
 
 from __future__ import annotations
@@ -63,6 +65,7 @@ import time
 import numpy as np
 
 from modelgen import load_model
+from modelgen.identify import slow_misfit
 from modelgen.identify.calibration import (
     WITHIN_VARIANTS,
     Generator,
@@ -366,9 +369,9 @@ def main():
     ap.add_argument("--ramp", action="store_true",
                     help="least-squares cells: also the candidate standard errors with the ramp's own variance "
                          "(slow_misfit.pool(..., ramp=True))")
-    ap.add_argument("--spectrum", choices=("white", "stationary"), default="white",
-                    help="the product's slow-misfit model (slow_misfit.pool(..., spectrum=...)); stationary: a "
-                         "candidate, not used by the fits")
+    ap.add_argument("--spectrum", choices=slow_misfit.SPECTRA, default=slow_misfit.SPECTRUM,
+                    help="the product's slow-misfit model (slow_misfit.pool(..., spectrum=...)); white: the fits' "
+                         "before")
     ap.add_argument("--applications", type=int, default=0,
                     help="applications per procedure (0: the cell's, 6 or 8)")
     ap.add_argument("--measured", choices=("rule", "fit"), default="rule",

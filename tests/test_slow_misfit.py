@@ -79,13 +79,30 @@ def _procedure(seed, n_apps=12, m=400, v=0.0, sigma=1.0, degree=slow_misfit.DEGR
     return fits, B
 
 
-def _independent(fits, B, significance=slow_misfit.SIGNIFICANCE):
+def _quadrature_shape(degree=slow_misfit.DEGREE):
+    """The stationary model's coefficient covariance, independently: Gauss–Legendre quadrature
+    of ``c_q = (2q + 1)/2 ∫ g P_q ds`` for ``g`` the cosine and sine of the 8 log-spaced
+    frequencies of 0.25 … 8 cycles per application, each of variance 1/8."""
+    x, w = np.polynomial.legendre.leggauss(200)
+    P = np.stack([np.polynomial.legendre.legval(x, np.eye(degree + 1)[q]) for q in range(1, degree + 1)], axis=1)
+    S = np.zeros((degree, degree))
+    for f in np.geomspace(0.25, 8.0, 8):
+        for g in (np.cos(np.pi * f * x), np.sin(np.pi * f * x)):
+            c = (2 * np.arange(1, degree + 1) + 1) / 2 * (P.T @ (w * g))
+            S += np.outer(c, c) / 8
+    return S
+
+
+def _independent(fits, B, significance=slow_misfit.SIGNIFICANCE, S=None):
     """The estimate by the documented formulas, in plain numpy: per application ``u = Bᵀr``,
     ``G = Bᵀ(I − Π)B`` (Π = J(JᵀJ)⁻¹Jᵀ), the noise's level from the MAD of the first
     differences with its AR(1) correction (their lag-1 correlation uncentred: mean about 0);
-    ``v`` the least squares of Σ(uuᵀ − σ²G) on ΣG² over the entries, less ``significance``
-    null standard errors (Gaussian u, Σ 2 tr(xCxC));
-    each covariance plus ``v D Dᵀ``, D = (JᵀJ)⁻¹JᵀB."""
+    ``v`` the least squares of Σ(uuᵀ − σ²G) on ΣGSG over the entries; ``S`` None (the white
+    model, S = I): less ``significance`` null standard errors (Gaussian u, Σ 2 tr(xCxC)),
+    floored at 0; else kept where above as many, 0 otherwise;
+    each covariance plus ``v D S Dᵀ``, D = (JᵀJ)⁻¹JᵀB."""
+    white = S is None
+    S = np.eye(B.shape[1]) if white else S
     x, y, parts = 0.0, 0.0, []
     for f in fits:
         J, r = f.solution_.J, f.solution_.r
@@ -97,12 +114,13 @@ def _independent(fits, B, significance=slow_misfit.SIGNIFICANCE):
         corr = d[:-1] @ d[1:] / np.sqrt((d[:-1] @ d[:-1]) * (d[1:] @ d[1:]))      # differences: mean 0
         rho = np.clip(1.0 + 2.0 * corr, -0.5, 0.9)
         s2 = var_d / (2 * (1 - rho)) * (1 + rho) / (1 - rho)
-        x = x + G @ G
+        x = x + G @ S @ G
         y = y + np.outer(u, u) - s2 * G
         parts.append((s2 * G, np.linalg.solve(J.T @ J, J.T @ B)))
     null = sum(2.0 * np.trace(x @ C @ x @ C) for C, _ in parts)
-    v = max((np.sum(x * y) - significance * np.sqrt(null)) / np.sum(x * x), 0.0)
-    return v, [f.covariance_ + v * D @ D.T for f, (_, D) in zip(fits, parts)]
+    v, se = np.sum(x * y) / np.sum(x * x), np.sqrt(null) / np.sum(x * x)
+    v = max(v - significance * se, 0.0) if white else (v if v > significance * se else 0.0)
+    return v, [f.covariance_ + v * D @ S @ D.T for f, (_, D) in zip(fits, parts)]
 
 
 def _records(fits):
@@ -130,21 +148,32 @@ def test_sensitivity_is_the_known_meat_sandwich():
 
 
 def test_procedure_estimate_matches_independent_numpy():
+    # the fits' model (apply): the stationary spectrum, against the formulas with the
+    # quadrature's S (the code's S is a least squares on a grid: within 0.4 % of it)
     fits, B = _procedure(11, v=0.02)
-    v_ind, covs = _independent(fits, B)
+    S = _quadrature_shape()
+    v_ind, covs = _independent(fits, B, S=S)
     assert v_ind > 0.005                     # the slow error is there and seen
     records = _records(fits)
     variances = slow_misfit.apply(records)
-    np.testing.assert_allclose(variances["coefficient"], v_ind, rtol=1e-8)
+    np.testing.assert_allclose(variances["coefficient"], v_ind * S, rtol=0, atol=0.01 * v_ind * S.max())
     for rec, cov in zip(records, covs):
-        np.testing.assert_allclose(rec.covariance, cov, rtol=1e-8)
+        np.testing.assert_allclose(rec.covariance, cov, rtol=0.01)
         assert slow_misfit.KEY not in rec.diagnostics
-        se = np.sqrt(cov[1, 1])
+        se = np.sqrt(rec.covariance[1, 1])
         assert rec.intervals["peak"] == pytest.approx((1.0 - 1.959964 * se, 1.0 + 1.959964 * se), rel=1e-9)
     # the level's standard error is the noise's (a constant is no slow error); the slope-like
     # unknown's grows by a factor the noise alone would not give
     grown = [np.sqrt(r.covariance[2, 2] / f.covariance_[2, 2]) for r, f in zip(records, fits)]
     assert np.median(grown) > 1.5
+    # the white model (the fits' before): one variance for every degree, shrunk
+    v_white, covs_white = _independent(fits, B)
+    stats = [slow_misfit.statistics(f) for f in fits]
+    white = slow_misfit.pool(stats, spectrum="white")["coefficient"]
+    np.testing.assert_allclose(white, v_white, rtol=1e-8)
+    for f, st, cov in zip(fits, stats, covs_white):
+        added = slow_misfit.added_covariance(st, {"coefficient": white}, list(f.law.params))
+        np.testing.assert_allclose(f.covariance_ + added, cov, rtol=1e-8)
 
 
 def test_no_slow_error_leaves_standard_errors():
@@ -323,14 +352,7 @@ def _stationary_procedure(seed, n_apps, v, m=400, sigma=1.0):
 
 
 def test_stationary_shape_is_the_waves_legendre_projection():
-    # independent: Gauss–Legendre quadrature of c_q = (2q + 1)/2 ∫ g P_q ds
-    x, w = np.polynomial.legendre.leggauss(200)
-    P = np.stack([np.polynomial.legendre.legval(x, np.eye(11)[q]) for q in range(1, 11)], axis=1)
-    S = np.zeros((10, 10))
-    for f in np.geomspace(0.25, 8.0, 8):
-        for g in (np.cos(np.pi * f * x), np.sin(np.pi * f * x)):
-            c = (2 * np.arange(1, 11) + 1) / 2 * (P.T @ (w * g))
-            S += np.outer(c, c) / 8
+    S = _quadrature_shape(10)
     # (the code: least squares on a uniform grid of 4001 points; within its O(1/n) of the integral)
     np.testing.assert_allclose(slow_misfit.stationary_shape(10), S, rtol=0, atol=2e-3 * S.max())
     assert not np.allclose(S, np.diag(np.diag(S)), atol=0.05 * S.max())     # correlated degrees

@@ -346,7 +346,7 @@ def _se(est, names) -> np.ndarray:
 
 def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, twin: bool = True,
               decompose: bool = False, slow_basis: int = 0, effective=None, measured_fit: bool = False,
-              process: bool = False, ramp: bool = False, spectrum: str = "white") -> Cell:
+              process: bool = False, ramp: bool = False, spectrum: str = slow_misfit.SPECTRUM) -> Cell:
     """Fit every application of the procedures of ``seeds`` and (``twin``) of their
     noise-free twins (without: the target and the truth as measured are NaN).
 
@@ -366,7 +366,7 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
     with the generator's within-application error (:func:`model_error_covariance`, output
     error only); ``ramp``: also the product's standard errors with the ramp's own variance
     (a candidate: ``slow_misfit.pool(..., ramp=True)``); ``spectrum``: the product's slow
-    misfit model (``slow_misfit.pool(..., spectrum=...)``; ``white`` the fits')."""
+    misfit model (``slow_misfit.pool(..., spectrum=...)``; default the fits')."""
     law = prepare(law)
     names = tuple(p for p in law.params if p not in law.fixed and p not in law.shared)
     rows = {k: [] for k in _ROWS}
@@ -402,7 +402,7 @@ def calibrate(law, strategy: str, generator: Generator, seeds, progress=None, tw
                 arrays["se_ramp"])
 
 
-def _estimated_se(fits: list, law, names, ramp: bool = False, spectrum: str = "white") -> list:
+def _estimated_se(fits: list, law, names, ramp: bool = False, spectrum: str = slow_misfit.SPECTRUM) -> list:
     """The standard errors of ``names`` the fit driver reports for one procedure's ``ok`` fits
     ``(covariance, slow-misfit statistics)``: each covariance with the procedure's estimated
     slow misfit added (:func:`.slow_misfit.pool`, :func:`.slow_misfit.added_covariance`;

@@ -7,22 +7,29 @@ does, and the error is random from one application to the next with a size commo
 procedure, so the procedure's applications together show it. Per output the slow error is
 modelled as ``Σ_q c_q P_q(s)``, ``P_q`` the Legendre polynomial of degree q = 1 …
 :data:`DEGREE` over the application (s its time mapped onto [-1, 1]; degree 0 is the
-application's level, which its parameters are), with independent coefficients of one
-variance ``v`` per output and procedure. The residual's components on that basis,
-``u = Bᵀr``, have
+application's level, which its parameters are), with coefficients of covariance ``v S``,
+one variance ``v`` per output and procedure: ``S`` (:func:`stationary_shape`) that of a
+stationary error of flat spectrum over 0.25 … 8 cycles per application, whose coefficients
+are correlated (a cycle is a few degrees that move together and partly cancel in the
+parameters); ``pool(..., spectrum="white")``, the fits' model before, takes ``S = I``
+(independent degrees of one variance), which makes the parameters that see slow structure
+(Ostermeyer's ε, T0; Stribeck's) conservative where the misfit is a cycle
+(docs/identification.md, *A stationary slow misfit*). The residual's components on that
+basis, ``u = Bᵀr``, have
 
-    E[u uᵀ] = v G G + σ² G,   G = Bᵀ(I − Π)B
+    E[u uᵀ] = v G S G + σ² G,   G = Bᵀ(I − Π)B
 
 (``B`` the basis in the residual's rows, weighted like them; Π the projector on the
 Jacobian's column space: the part of the error the unknowns absorbed is missing from the
 residual; σ² the noise's level at low frequency, from the residual's first differences).
 Summed over the procedure's ``ok`` applications this is linear in ``v``: a least squares
 over the Q² entries (:func:`pool`). Each application's unknowns then move by ``D c``,
-``D = H⁺JᵀB``, and their covariance gains ``v D Dᵀ`` — the sandwich of
-:func:`.covariance.sandwich` with the known meat ``v JᵀB BᵀJ`` (:func:`.covariance.sensitivity`
-gives ``D`` with its pseudo-inverse). Shrinkage: the estimate less :data:`SIGNIFICANCE`
-standard errors of itself under noise alone, floored at 0 — a procedure whose data carry no
-slow misfit, or too few applications to tell it from the noise, keeps the noise's standard
+``D = H⁺JᵀB``, and their covariance gains ``v D S Dᵀ`` — the sandwich of
+:func:`.covariance.sandwich` with the known meat ``v JᵀB S BᵀJ`` (:func:`.covariance.sensitivity`
+gives ``D`` with its pseudo-inverse). A test: the estimate is kept where it exceeds
+:data:`SIGNIFICANCE` standard errors of itself under noise alone, else 0 (``white``: a
+shrinkage, the estimate less as many, floored at 0) — a procedure whose data carry no slow
+misfit, or too few applications to tell it from the noise, keeps the noise's standard
 errors.
 
 A candidate the fits do not use, ``pool(..., ramp=True)``, gives the ramp (degree 1) a
@@ -47,7 +54,7 @@ from numpy.polynomial.legendre import legvander
 from .covariance import sensitivity
 
 __all__ = ["DEGREE", "SIGNIFICANCE", "statistics", "pool", "ramp_variance", "added_covariance", "apply", "KEY",
-           "SPECTRA", "stationary_shape"]
+           "SPECTRA", "SPECTRUM", "stationary_shape"]
 
 #: degrees of the slow basis (Legendre polynomials of degree 1 … DEGREE per output)
 DEGREE = 10
@@ -58,10 +65,13 @@ SIGNIFICANCE = 2.0
 ABSORBED = 1e-8
 #: the diagnostics key of an application's statistics
 KEY = "slow_misfit"
-#: :func:`pool`'s models of the slow error's coefficients: ``white`` (the fits': independent,
-#: one variance for every degree) and ``stationary`` (a candidate: a stationary error of flat
-#: spectrum over :data:`STATIONARY_BAND`, its coefficients correlated, :func:`stationary_shape`)
-SPECTRA = ("white", "stationary")
+#: :func:`pool`'s models of the slow error's coefficients: ``stationary`` (the fits': a
+#: stationary error of flat spectrum over :data:`STATIONARY_BAND`, its coefficients
+#: correlated, :func:`stationary_shape`) and ``white`` (independent, one variance for every
+#: degree: the fits' before)
+SPECTRA = ("stationary", "white")
+#: the fits' model (:func:`apply`)
+SPECTRUM = "stationary"
 #: the band of the ``stationary`` candidate, in cycles per application
 STATIONARY_BAND = (0.25, 8.0)
 
@@ -145,25 +155,22 @@ def statistics(est, degree: int = DEGREE) -> dict | None:
             "noise": noise, "D": np.stack([D[:, b] for b in blocks]), "norm": np.stack([norm[b] for b in blocks])}
 
 
-def pool(stats: list, significance: float = SIGNIFICANCE, ramp: bool = False, spectrum: str = "white") -> dict:
-    """The procedure's slow-error variance per output, name -> (Q,) (one variance ``v`` for
-    every degree), from the :func:`statistics` of its applications (None entries skipped):
-    the method of moments over every entry of the summed second moments,
+def pool(stats: list, significance: float = SIGNIFICANCE, ramp: bool = False, spectrum: str = SPECTRUM) -> dict:
+    """The procedure's slow-error covariance per output, name -> (Q, Q) ``v S`` (``spectrum``
+    ``stationary``, the fits': ``S`` of :func:`stationary_shape`) or (Q,) (``white``: one
+    variance ``v`` for every degree, ``S = I``), from the :func:`statistics` of its
+    applications (None entries skipped): the method of moments over every entry of the summed
+    second moments,
 
-        Σ_a (u uᵀ − σ² G) = v Σ_a G G   (least squares over the Q² entries),
+        Σ_a (u uᵀ − σ² G) = v Σ_a G S G   (least squares over the Q² entries),
 
-    then reduced by ``significance`` times its standard error under noise alone (``u`` Gaussian
-    of covariance ``σ² G``: ``cov(u_i u_j, u_k u_l) = C_ik C_jl + C_il C_jk``) and floored at 0.
+    kept where it exceeds ``significance`` times its standard error under noise alone (``u``
+    Gaussian of covariance ``σ² G``: ``cov(u_i u_j, u_k u_l) = C_ik C_jl + C_il C_jk``), else
+    0; ``white``: reduced by as many and floored at 0 (the fits' before).
 
     ``ramp`` (a candidate, not used by the fits: docs/identification.md, *The ramp's own
     variance*): the ramp (degree 1) gets its own variance (:func:`ramp_variance`), ``v`` is
-    that of degrees 2 … Q.
-
-    ``spectrum="stationary"`` (a candidate, not used by the fits: docs/identification.md, *A
-    stationary slow misfit*): the coefficients' covariance is ``v S`` with ``S`` of
-    :func:`stationary_shape`, not ``v I``; name -> (Q, Q) then, ``v`` the same moments with
-    ``Σ_a G S G`` in place of ``Σ_a G G``, kept where it exceeds ``significance`` null
-    standard errors, else 0 (a test)."""
+    that of degrees 2 … Q (``white``, whatever ``spectrum``)."""
     if spectrum not in SPECTRA:
         raise ValueError(f"spectrum: {spectrum!r} is not one of {', '.join(SPECTRA)}")
     stats = [s for s in stats if s is not None]
@@ -185,7 +192,7 @@ def _output_variance(u, G, noise, significance: float, ramp: bool, spectrum: str
     """One output's pooled variances (:func:`pool`): (Q,) per degree, or (Q, Q) for the
     ``stationary`` spectrum; None where the moments say nothing."""
     Q = u.shape[1]
-    if spectrum == "stationary":
+    if not ramp and spectrum == "stationary":
         shape = stationary_shape(Q)
         v = _block_variance(u, G, noise, significance, shape)
         return None if v is None else v * shape
