@@ -7,22 +7,29 @@ does, and the error is random from one application to the next with a size commo
 procedure, so the procedure's applications together show it. Per output the slow error is
 modelled as ``Σ_q c_q P_q(s)``, ``P_q`` the Legendre polynomial of degree q = 1 …
 :data:`DEGREE` over the application (s its time mapped onto [-1, 1]; degree 0 is the
-application's level, which its parameters are), with independent coefficients of one
-variance ``v`` per output and procedure. The residual's components on that basis,
-``u = Bᵀr``, have
+application's level, which its parameters are), with coefficients of covariance ``v S``,
+one variance ``v`` per output and procedure: ``S`` (:func:`stationary_shape`) that of a
+stationary error of flat spectrum over 0.25 … 8 cycles per application, whose coefficients
+are correlated (a cycle is a few degrees that move together and partly cancel in the
+parameters); ``pool(..., spectrum="white")``, the fits' model before, takes ``S = I``
+(independent degrees of one variance), which makes the parameters that see slow structure
+(Ostermeyer's ε, T0; Stribeck's) conservative where the misfit is a cycle
+(docs/identification.md, *A stationary slow misfit*). The residual's components on that
+basis, ``u = Bᵀr``, have
 
-    E[u uᵀ] = v G G + σ² G,   G = Bᵀ(I − Π)B
+    E[u uᵀ] = v G S G + σ² G,   G = Bᵀ(I − Π)B
 
 (``B`` the basis in the residual's rows, weighted like them; Π the projector on the
 Jacobian's column space: the part of the error the unknowns absorbed is missing from the
 residual; σ² the noise's level at low frequency, from the residual's first differences).
 Summed over the procedure's ``ok`` applications this is linear in ``v``: a least squares
 over the Q² entries (:func:`pool`). Each application's unknowns then move by ``D c``,
-``D = H⁺JᵀB``, and their covariance gains ``v D Dᵀ`` — the sandwich of
-:func:`.covariance.sandwich` with the known meat ``v JᵀB BᵀJ`` (:func:`.covariance.sensitivity`
-gives ``D`` with its pseudo-inverse). Shrinkage: the estimate less :data:`SIGNIFICANCE`
-standard errors of itself under noise alone, floored at 0 — a procedure whose data carry no
-slow misfit, or too few applications to tell it from the noise, keeps the noise's standard
+``D = H⁺JᵀB``, and their covariance gains ``v D S Dᵀ`` — the sandwich of
+:func:`.covariance.sandwich` with the known meat ``v JᵀB S BᵀJ`` (:func:`.covariance.sensitivity`
+gives ``D`` with its pseudo-inverse). A test: the estimate is kept where it exceeds
+:data:`SIGNIFICANCE` standard errors of itself under noise alone, else 0 (``white``: a
+shrinkage, the estimate less as many, floored at 0) — a procedure whose data carry no slow
+misfit, or too few applications to tell it from the noise, keeps the noise's standard
 errors.
 
 A candidate the fits do not use, ``pool(..., ramp=True)``, gives the ramp (degree 1) a
@@ -39,12 +46,15 @@ keeps its noise-only covariance (docs/identification.md, *Standard errors*).
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from numpy.polynomial.legendre import legvander
 
 from .covariance import sensitivity
 
-__all__ = ["DEGREE", "SIGNIFICANCE", "statistics", "pool", "ramp_variance", "added_covariance", "apply", "KEY"]
+__all__ = ["DEGREE", "SIGNIFICANCE", "statistics", "pool", "ramp_variance", "added_covariance", "apply", "KEY",
+           "SPECTRA", "SPECTRUM", "stationary_shape"]
 
 #: degrees of the slow basis (Legendre polynomials of degree 1 … DEGREE per output)
 DEGREE = 10
@@ -55,6 +65,15 @@ SIGNIFICANCE = 2.0
 ABSORBED = 1e-8
 #: the diagnostics key of an application's statistics
 KEY = "slow_misfit"
+#: :func:`pool`'s models of the slow error's coefficients: ``stationary`` (the fits': a
+#: stationary error of flat spectrum over :data:`STATIONARY_BAND`, its coefficients
+#: correlated, :func:`stationary_shape`) and ``white`` (independent, one variance for every
+#: degree: the fits' before)
+SPECTRA = ("stationary", "white")
+#: the fits' model (:func:`apply`)
+SPECTRUM = "stationary"
+#: the band of the ``stationary`` candidate, in cycles per application
+STATIONARY_BAND = (0.25, 8.0)
 
 
 def _legendre(times: np.ndarray, degree: int) -> np.ndarray:
@@ -136,49 +155,68 @@ def statistics(est, degree: int = DEGREE) -> dict | None:
             "noise": noise, "D": np.stack([D[:, b] for b in blocks]), "norm": np.stack([norm[b] for b in blocks])}
 
 
-def pool(stats: list, significance: float = SIGNIFICANCE, ramp: bool = False) -> dict:
-    """The procedure's slow-error variance per output, name -> (Q,) (one variance ``v`` for
-    every degree), from the :func:`statistics` of its applications (None entries skipped):
-    the method of moments over every entry of the summed second moments,
+def pool(stats: list, significance: float = SIGNIFICANCE, ramp: bool = False, spectrum: str = SPECTRUM) -> dict:
+    """The procedure's slow-error covariance per output, name -> (Q, Q) ``v S`` (``spectrum``
+    ``stationary``, the fits': ``S`` of :func:`stationary_shape`) or (Q,) (``white``: one
+    variance ``v`` for every degree, ``S = I``), from the :func:`statistics` of its
+    applications (None entries skipped): the method of moments over every entry of the summed
+    second moments,
 
-        Σ_a (u uᵀ − σ² G) = v Σ_a G G   (least squares over the Q² entries),
+        Σ_a (u uᵀ − σ² G) = v Σ_a G S G   (least squares over the Q² entries),
 
-    then reduced by ``significance`` times its standard error under noise alone (``u`` Gaussian
-    of covariance ``σ² G``: ``cov(u_i u_j, u_k u_l) = C_ik C_jl + C_il C_jk``) and floored at 0.
+    kept where it exceeds ``significance`` times its standard error under noise alone (``u``
+    Gaussian of covariance ``σ² G``: ``cov(u_i u_j, u_k u_l) = C_ik C_jl + C_il C_jk``), else
+    0; ``white``: reduced by as many and floored at 0 (the fits' before).
 
     ``ramp`` (a candidate, not used by the fits: docs/identification.md, *The ramp's own
     variance*): the ramp (degree 1) gets its own variance (:func:`ramp_variance`), ``v`` is
-    that of degrees 2 … Q."""
+    that of degrees 2 … Q (``white``, whatever ``spectrum``)."""
+    if spectrum not in SPECTRA:
+        raise ValueError(f"spectrum: {spectrum!r} is not one of {', '.join(SPECTRA)}")
     stats = [s for s in stats if s is not None]
     if not stats:
         return {}
     out = {}
     for o, name in enumerate(stats[0]["outputs"]):
         mine = [s for s in stats if len(s["outputs"]) > o and s["outputs"][o] == name]
-        Q = mine[0]["degree"]
         G = np.stack([s["G"][o] for s in mine])                    # (n, Q, Q)
         noise = np.array([s["noise"][o] for s in mine])
         u = np.stack([s["u"][o] for s in mine])
-        if not ramp:
-            v = _block_variance(u, G, noise, significance)
-            if v is not None:
-                out[name] = np.full(Q, v)
-            continue
-        v = _block_variance(u[:, 1:], G[:, 1:, 1:], noise, significance) if Q > 1 else 0.0
-        norm = np.array([s["norm"][o][0] if "norm" in s else 0.0 for s in mine])
-        tau = ramp_variance(u[:, 0], G[:, 0, 0], noise, significance, norm)
-        if v is None and tau is None:
-            continue
-        out[name] = np.concatenate([[tau or 0.0], np.full(Q - 1, v or 0.0)])
+        v = _output_variance(u, G, noise, significance, ramp, spectrum, mine, o)
+        if v is not None:
+            out[name] = v
     return out
 
 
-def _block_variance(u: np.ndarray, G: np.ndarray, noise: np.ndarray, significance: float) -> float | None:
+def _output_variance(u, G, noise, significance: float, ramp: bool, spectrum: str, mine: list, o: int):
+    """One output's pooled variances (:func:`pool`): (Q,) per degree, or (Q, Q) for the
+    ``stationary`` spectrum; None where the moments say nothing."""
+    Q = u.shape[1]
+    if not ramp and spectrum == "stationary":
+        shape = stationary_shape(Q)
+        v = _block_variance(u, G, noise, significance, shape)
+        return None if v is None else v * shape
+    if not ramp:
+        v = _block_variance(u, G, noise, significance)
+        return None if v is None else np.full(Q, v)
+    v = _block_variance(u[:, 1:], G[:, 1:, 1:], noise, significance) if Q > 1 else 0.0
+    norm = np.array([s["norm"][o][0] if "norm" in s else 0.0 for s in mine])
+    tau = ramp_variance(u[:, 0], G[:, 0, 0], noise, significance, norm)
+    if v is None and tau is None:
+        return None
+    return np.concatenate([[tau or 0.0], np.full(Q - 1, v or 0.0)])
+
+
+def _block_variance(u: np.ndarray, G: np.ndarray, noise: np.ndarray, significance: float,
+                    shape: np.ndarray | None = None) -> float | None:
     """One variance for the degrees of ``u`` (n, q), ``G`` (n, q, q) (their noise levels
-    ``noise`` (n,)): the moments of :func:`pool`, shrunk; None where ``Σ G G`` is 0."""
+    ``noise`` (n,)): the moments of :func:`pool`, shrunk; None where ``Σ G G`` is 0.
+    ``shape`` (q, q): the coefficients' covariance is ``v shape`` (``Σ G shape G`` in place
+    of ``Σ G G``) and the estimate is tested, not shrunk: kept where it exceeds
+    ``significance`` null standard errors, else 0."""
     C = G * noise[:, None, None]
     y = np.einsum("ai,aj->ij", u, u) - C.sum(axis=0)
-    x = np.einsum("aij,ajk->ik", G, G)
+    x = np.einsum("aij,ajk->ik", G, G) if shape is None else np.einsum("aij,jk,akl->il", G, shape, G)
     # var(uᵀ x u) = 2 tr(x C x C) for Gaussian u of covariance C, x symmetric
     xC = np.einsum("ij,ajk->aik", x, C)
     null = 2.0 * float(np.einsum("aij,aji->", xC, xC))
@@ -186,7 +224,30 @@ def _block_variance(u: np.ndarray, G: np.ndarray, noise: np.ndarray, significanc
     if not xx > 0:
         return None
     v = float(np.sum(x * y)) / xx
-    return max(v - significance * np.sqrt(max(null, 0.0)) / xx, 0.0)
+    se = np.sqrt(max(null, 0.0)) / xx
+    if shape is not None:
+        return v if v > significance * se else 0.0
+    return max(v - significance * se, 0.0)
+
+
+@lru_cache(maxsize=8)
+def stationary_shape(degree: int = DEGREE, band: tuple = STATIONARY_BAND, frequencies: int = 8) -> np.ndarray:
+    """(degree, degree): the covariance of the Legendre coefficients (degrees 1 … ``degree``, on
+    s in [-1, 1]) of ``Σ_f a_f cos(π f s) + b_f sin(π f s)``, ``a_f, b_f`` independent of
+    variance 1 / ``frequencies``, f at ``frequencies`` log-spaced points of ``band`` (cycles
+    per application): a stationary error of flat spectrum per log frequency and unit variance,
+    whose coefficients are correlated (a cycle is a few degrees that move together, partly
+    cancelling in the parameters), the coefficients by least squares on 4001 points of s."""
+    s = np.linspace(-1.0, 1.0, 4001)
+    V = legvander(s, degree)
+    out = np.zeros((degree, degree))
+    for f in np.geomspace(band[0], band[1], frequencies):
+        for wave in (np.cos(np.pi * f * s), np.sin(np.pi * f * s)):
+            c = np.linalg.lstsq(V, wave, rcond=None)[0][1:]
+            out += np.outer(c, c)
+    out /= frequencies
+    out.setflags(write=False)
+    return out
 
 
 def ramp_variance(u1: np.ndarray, g11: np.ndarray, noise: np.ndarray, significance: float = SIGNIFICANCE,
@@ -229,7 +290,8 @@ def ramp_variance(u1: np.ndarray, g11: np.ndarray, noise: np.ndarray, significan
 
 def added_covariance(stat: dict, variances: dict, params: list) -> np.ndarray:
     """``Σ_o D_o diag(v_o) D_oᵀ`` (n, n) in the order of ``params`` (the law's parameters;
-    those the fit did not free are 0)."""
+    those the fit did not free are 0); a (Q, Q) ``v_o`` (``pool(..., spectrum="stationary")``)
+    is the coefficients' covariance: ``D_o v_o D_oᵀ``."""
     n = len(params)
     out = np.zeros((n, n))
     idx = [params.index(name) for name in stat["params"]]
@@ -238,7 +300,7 @@ def added_covariance(stat: dict, variances: dict, params: list) -> np.ndarray:
         if v is None:
             continue
         D = stat["D"][o]
-        out[np.ix_(idx, idx)] += (D * v[None, :]) @ D.T
+        out[np.ix_(idx, idx)] += (D @ v if np.ndim(v) == 2 else D * v[None, :]) @ D.T
     return out
 
 
