@@ -137,3 +137,34 @@ def test_a_stribeck_truth_is_outside_the_rate_library_and_found_as_a_law_of_the_
     assert found.discovered() == ("coefficient", ["1", "exp(-(v_r/v_c))"])
     assert found.law_matches is False                         # not the model's (Ostermeyer) law
     assert abs(found.coefficient.parameter[1] / 0.5 - 1) < 0.25
+
+
+def test_discovery_holds_blas_at_one_thread_with_the_same_results(stops, monkeypatch):
+    """The scans run with BLAS at one thread (n x 20 Gram matrices: a threaded BLAS costs many
+    times the work on a busy machine), and give what they gave with the library's threads."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    import modelgen.identify.discovery as discovery
+    from modelgen.identify import sparse
+
+    law = load_model("hoffmann_ostermeyer").law
+    settings = {"n_bootstrap": 5, "min_pool": 3, "pool": "all"}
+    seen, scan = [], sparse.scan_supports
+
+    def recording(*args, **kwargs):
+        seen.append(max(i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"))
+        return scan(*args, **kwargs)
+
+    monkeypatch.setattr(sparse, "scan_supports", recording)
+    with threadpool_limits(2, user_api="blas"):
+        found = discover_procedure(stops[:4], law, settings=settings)
+        assert seen and set(seen) == {1}
+        monkeypatch.setattr(discovery, "blas_threads", lambda limit: threadpool_limits(None))
+        seen.clear()
+        before = discover_procedure(stops[:4], law, settings=settings)
+        assert set(seen) == {2}
+    assert [dataclasses.asdict(d) for d in found] == [dataclasses.asdict(d) for d in before]
+    assert found.structure.keys() == before.structure.keys()
+    for state in found.structure:
+        a, b = found.structure[state], before.structure[state]
+        assert a.support == b.support and np.array_equal(a.inclusion, b.inclusion) and np.array_equal(a.mean, b.mean)

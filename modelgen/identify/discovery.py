@@ -47,6 +47,7 @@ import numpy as np
 import sympy as sp
 
 from ..errors import UserError
+from ..runtime.blas import blas_threads
 from . import coefficient_library as _coefficients
 from . import library as _library
 from .base import FitOptions, Signals, coerce_options, prepare
@@ -499,7 +500,12 @@ class ProcedureDiscovery:
 
 
 def _chunk(task) -> list:
-    setup, apps, options, settings = task
+    """Scan a chunk of applications (BLAS at one thread: module :mod:`~modelgen.runtime.blas`)."""
+    with blas_threads(1):
+        return _scan_chunk(*task)
+
+
+def _scan_chunk(setup, apps, options, settings) -> list:
     out = []
     for app in apps:
         try:
@@ -567,8 +573,15 @@ def discover_procedure(procedure, law, degree: int = 3, options=None, settings=N
     :data:`DISCOVERY_ALPHA_MU` for the coefficient); ``settings``: :class:`DiscoveryOptions`
     (``degree`` overrides its degree); ``executor``: anything with ``map(fn, items)``
     (chunks of ``chunk_size`` applications; the scans are pooled here as they arrive);
-    ``progress(k)`` is called as ``k`` more applications are scanned.
+    ``progress(k)`` is called as ``k`` more applications are scanned. BLAS is held at one
+    thread (the library's matrices are n x 20: a multi-threaded BLAS costs many times the
+    work on a busy machine); parallelism is across applications, by the executor.
     """
+    with blas_threads(1):
+        return _discover_procedure(procedure, law, degree, options, settings, executor, chunk_size, progress)
+
+
+def _discover_procedure(procedure, law, degree, options, settings, executor, chunk_size, progress):
     base = {} if settings is None else {f.name: getattr(DiscoveryOptions.coerce(settings), f.name)
                                         for f in fields(DiscoveryOptions)}
     settings = DiscoveryOptions(**{**base, "degree": degree})
@@ -621,7 +634,12 @@ def _while_sliding(signals, speed_column: str, smoothed: np.ndarray, coefficient
 
 
 def _coefficient_chunk(task) -> list:
-    speed_column, coefficient_column, tau, apps, n_blocks = task
+    """The coefficient library's scan of a chunk of applications (BLAS at one thread)."""
+    with blas_threads(1):
+        return _coefficient_scan_chunk(*task)
+
+
+def _coefficient_scan_chunk(speed_column, coefficient_column, tau, apps, n_blocks) -> list:
     out = []
     for app in apps:
         if getattr(app, "status", "ok") != "ok":
