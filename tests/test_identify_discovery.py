@@ -149,13 +149,13 @@ def test_discovery_holds_blas_at_one_thread_with_the_same_results(stops, monkeyp
 
     law = load_model("hoffmann_ostermeyer").law
     settings = {"n_bootstrap": 5, "min_pool": 3, "pool": "all"}
-    seen, scan = [], sparse.scan_supports
+    seen, factor = [], sparse._cholesky
 
     def recording(*args, **kwargs):
         seen.append(max(i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"))
-        return scan(*args, **kwargs)
+        return factor(*args, **kwargs)
 
-    monkeypatch.setattr(sparse, "scan_supports", recording)
+    monkeypatch.setattr(sparse, "_cholesky", recording)
     with threadpool_limits(2, user_api="blas"):
         found = discover_procedure(stops[:4], law, settings=settings)
         assert seen and set(seen) == {1}
@@ -168,3 +168,24 @@ def test_discovery_holds_blas_at_one_thread_with_the_same_results(stops, monkeyp
     for state in found.structure:
         a, b = found.structure[state], before.structure[state]
         assert a.support == b.support and np.array_equal(a.inclusion, b.inclusion) and np.array_equal(a.mean, b.mean)
+
+
+def test_the_rates_scanned_together_give_the_scans_one_by_one(stops, monkeypatch):
+    """Both rates share the library: scan_application scans them together (one set of Gram
+    blocks and factors); the results and the scans are those of one scan per rate."""
+    import modelgen.identify.discovery as discovery
+
+    setup = discovery.prepare_discovery(load_model("hoffmann_ostermeyer").law)
+    joint, made = discovery._joint_scans, []
+    monkeypatch.setattr(discovery, "_joint_scans", lambda *args: made.append(joint(*args)) or made[-1])
+    together, scans = discovery.scan_application(stops[1], setup)
+    assert list(made[0]) == ["mu", "T_p"]                         # the joint path was taken
+    monkeypatch.setattr(discovery, "_joint_scans", lambda *args: {})
+    alone, before = discovery.scan_application(stops[1], setup)
+    assert dataclasses.asdict(together) == dataclasses.asdict(alone) and list(scans) == ["mu", "T_p"]
+    for state in scans:
+        a, b = scans[state].scan, before[state].scan
+        assert scans[state].correlation_time == before[state].correlation_time
+        assert all(np.array_equal(x, y) for x, y in zip(a.holdout, b.holdout))
+        assert all(np.array_equal(x, y) for x, y in zip(a.coef, b.coef))
+        assert np.array_equal(a.moment, b.moment) and a.energy == b.energy and a.target_scale == b.target_scale

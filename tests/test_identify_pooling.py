@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from modelgen.identify.pooling import PooledSelection
-from modelgen.identify.sparse import SubsetRegression, scan_supports
+from modelgen.identify.sparse import SubsetRegression, scan_supports, scan_targets
 
 
 def test_scan_matches_explicit_block_fits():
@@ -75,3 +75,23 @@ def test_pooling_does_not_depend_on_arrival_order():
     assert a.support == b.support
     np.testing.assert_allclose(a.inclusion, b.inclusion)
     np.testing.assert_allclose(a.consistency, b.consistency, rtol=1e-10)
+
+
+def test_scans_of_several_targets_are_each_targets_scan_bit_for_bit():
+    """scan_targets forms the Gram blocks and factors once for all targets: every number
+    is the one scan_supports gives for that target alone (a target that is zero on one
+    block skips that block, as alone)."""
+    rng = np.random.default_rng(5)
+    X = rng.standard_normal((300, 6)) + np.linspace(-1.0, 2.0, 6)
+    y1 = X @ np.array([0.4, 0.0, -0.9, 0.0, 0.0, 0.2]) + 0.05 * rng.standard_normal(300)
+    y2 = X @ np.array([0.0, 1.3, 0.0, 0.0, -0.5, 0.0]) + 0.05 * rng.standard_normal(300)
+    y2[:60] = 0.0                                           # the first of five blocks has no energy
+    for y, joint in zip((y1, y2), scan_targets(X, [y1, y2], max_terms=3, n_blocks=5)):
+        alone = scan_supports(X, y, max_terms=3, n_blocks=5)
+        assert all(np.array_equal(a, b) for a, b in zip(alone.holdout, joint.holdout))
+        assert all(np.array_equal(a, b) for a, b in zip(alone.coef, joint.coef))
+        assert all(np.array_equal(a, b) for a, b in zip(alone.supports, joint.supports))
+        for name in ("gram", "moment", "scale"):
+            assert np.array_equal(getattr(alone, name), getattr(joint, name))
+        assert (alone.energy, alone.target_scale, alone.n) == (joint.energy, joint.target_scale, joint.n)
+    assert not np.array_equal(scan_targets(X, [y1, y2])[0].holdout[1], scan_targets(X, [y1, y2])[1].holdout[1])

@@ -53,7 +53,7 @@ from . import library as _library
 from .base import FitOptions, Signals, coerce_options, prepare
 from .gauss_newton import correlation_time
 from .pooling import PooledSelection, PooledStructure
-from .sparse import SparseRegression, SubsetRegression, scan_supports
+from .sparse import SparseRegression, SubsetRegression, scan_supports, scan_targets
 
 __all__ = ["Discovery", "DiscoveryOptions", "DiscoverySetup", "ProcedureDiscovery", "RateScan", "coefficient_rows",
            "discover", "discover_procedure", "discovery_rows", "features_of", "prepare_discovery", "scan_application",
@@ -326,14 +326,34 @@ def _feature_variation(setup: DiscoverySetup, values: dict, rows: np.ndarray) ->
 
 
 def _select(reg, Theta: np.ndarray, y: np.ndarray, setup: DiscoverySetup, settings: DiscoveryOptions,
-            keep_scans: bool):
+            keep_scans: bool, scan=None):
     """Fit the regression ``reg`` of one rate and return the scan of its supports (the
-    subset regression's own scan, else a separate scan when ``keep_scans``, else None)."""
+    subset regression's own scan, else a separate scan when ``keep_scans``, else None);
+    ``scan``: that scan where already computed (:func:`_joint_scans`)."""
     if isinstance(reg, SubsetRegression):
-        reg.fit(Theta, y, complexity=setup.complexity)
+        reg.fit(Theta, y, complexity=setup.complexity, scan=scan)
         return reg.scan_
     reg.fit(Theta, y)
-    return scan_supports(Theta, y, settings.max_terms, settings.n_blocks) if keep_scans else None
+    if not keep_scans:
+        return None
+    return scan if scan is not None else scan_supports(Theta, y, settings.max_terms, settings.n_blocks)
+
+
+def _joint_scans(lib, values: dict, derivs: dict, rows: np.ndarray, states, reg, settings: DiscoveryOptions,
+                 keep_scans: bool) -> dict:
+    """{state: SupportScan} of every rate at once where the rates share one library
+    (:func:`~.sparse.scan_targets`: the Gram matrices and their factors formed once; the same
+    numbers as a scan per rate), every column is finite and a scan is wanted; else {}."""
+    wanted = isinstance(reg, SubsetRegression) or keep_scans
+    if not wanted or len(states) < 2 or any(r.exponents != lib.rates[0].exponents for r in lib.rates[1:]):
+        return {}
+    if isinstance(reg, SubsetRegression) and (reg.max_terms, reg.n_blocks) != (settings.max_terms, settings.n_blocks):
+        return {}
+    Theta = lib.evaluate(values, 0)[rows]
+    ys = [derivs[state][rows] for state in states]
+    if not np.all(np.isfinite(Theta)) or not all(np.all(np.isfinite(y)) for y in ys):
+        return {}
+    return dict(zip(states, scan_targets(Theta, ys, settings.max_terms, settings.n_blocks)))
 
 
 def _record_own_selection(result: Discovery, state: str, names: list, reg) -> None:
@@ -375,13 +395,14 @@ def scan_application(app, setup: DiscoverySetup, options=None, settings=None, si
     result.excited = bool(result.variation >= settings.min_variation)
     reg = regression or SubsetRegression(settings.max_terms, settings.n_blocks, settings.tolerance)
     data = {}
+    joint = _joint_scans(lib, values, derivs, rows, prepared.states, reg, settings, keep_scans)
     for j, state in enumerate(prepared.states):
         Theta = lib.evaluate(values, j)[rows]
         y = derivs[state][rows]
         if not np.all(np.isfinite(Theta)) or not np.all(np.isfinite(y)):
             result.status, result.reason = "failed", f"non-finite library or derivative of {state}"
             return result, {}
-        scan = _select(reg, Theta, y, setup, settings, keep_scans)
+        scan = _select(reg, Theta, y, setup, settings, keep_scans, joint.get(state))
         _record_own_selection(result, state, lib.term_names(j), reg)
         tau = correlation_time(y - Theta @ np.asarray(reg.coef_))
         data[state] = RateScan(scan if keep_scans else _compact(scan), tau)

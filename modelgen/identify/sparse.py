@@ -27,7 +27,8 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["SparseRegression", "SubsetRegression", "SupportScan", "scan_supports", "select_subset", "supports"]
+__all__ = ["SparseRegression", "SubsetRegression", "SupportScan", "scan_supports", "scan_targets", "select_subset",
+           "supports"]
 
 
 def _solve(G: np.ndarray, h: np.ndarray, active: np.ndarray, ridge: float) -> np.ndarray:
@@ -172,13 +173,24 @@ def _spd_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     A (m, s, s), b (m, s) -> x (m, s). The loops run over the (small) size ``s``; every
     step is vectorised over the ``m`` systems, which for thousands of 2x2..4x4 systems is
     several times faster than one LAPACK call per system."""
-    m, s = b.shape
+    return _cholesky_solve(_cholesky(A), b)
+
+
+def _cholesky(A: np.ndarray) -> np.ndarray:
+    """The lower Cholesky factors (m, s, s) of stacked SPD matrices ``A`` (m, s, s)."""
+    s = A.shape[1]
     L = np.zeros_like(A)
     for j in range(s):
         d = A[:, j, j] - np.einsum("mk,mk->m", L[:, j, :j], L[:, j, :j])
         L[:, j, j] = np.sqrt(np.maximum(d, np.finfo(float).tiny))
         for i in range(j + 1, s):
             L[:, i, j] = (A[:, i, j] - np.einsum("mk,mk->m", L[:, i, :j], L[:, j, :j])) / L[:, j, j]
+    return L
+
+
+def _cholesky_solve(L: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``x`` (m, s) of ``L L^T x = b`` for the factors ``L`` of :func:`_cholesky` and ``b`` (m, s)."""
+    s = b.shape[1]
     z = np.empty_like(b)
     for i in range(s):
         z[:, i] = (b[:, i] - np.einsum("mk,mk->m", L[:, i, :i], z[:, :i])) / L[:, i, i]
@@ -232,36 +244,72 @@ def scan_supports(Theta, y, max_terms: int = 4, n_blocks: int = 5) -> SupportSca
     the other blocks predicts block b, and ``holdout`` is the mean over blocks of the
     relative squared error ``||y_b - Theta_b xi^(-b)||^2 / ||y_b||^2``.
     """
-    Theta = np.asarray(Theta, dtype=np.float64)
+    return scan_targets(Theta, [y], max_terms, n_blocks)[0]
+
+
+@dataclass
+class _Target:
+    """One target of :func:`scan_targets`: its RMS, X^T y, y^T y (normalised) and per block
+    (X_b^T y_b, y_b^T y_b)."""
+
+    scale: float
+    moment: np.ndarray
+    energy: float
+    parts: list
+
+
+def _target(X: np.ndarray, y, edges: np.ndarray) -> _Target:
     y = np.asarray(y, dtype=np.float64)
+    ys = float(np.sqrt(np.mean(y**2))) or 1.0
+    yn = y / ys
+    parts = [(X[a:b].T @ yn[a:b], float(yn[a:b] @ yn[a:b])) for a, b in zip(edges[:-1], edges[1:])]
+    return _Target(ys, X.T @ yn, float(yn @ yn), parts)
+
+
+def scan_targets(Theta, targets, max_terms: int = 4, n_blocks: int = 5) -> list[SupportScan]:
+    """:func:`scan_supports` of every target (each (n,)) on the same ``Theta``: the Gram
+    matrices, their blocks per support and the Cholesky factors are formed once for all
+    targets (the same numbers as one :func:`scan_supports` per target, bit for bit)."""
+    Theta = np.asarray(Theta, dtype=np.float64)
     n, k = Theta.shape
     col = np.sqrt(np.mean(Theta**2, axis=0))
     col = np.where(col > 0, col, 1.0)
     X = Theta / col
-    ys = float(np.sqrt(np.mean(y**2))) or 1.0
-    yn = y / ys
     edges = np.linspace(0, n, n_blocks + 1).astype(int)
-    parts = [(X[a:b].T @ X[a:b], X[a:b].T @ yn[a:b], float(yn[a:b] @ yn[a:b]))
-             for a, b in zip(edges[:-1], edges[1:])]
-    G, h = X.T @ X, X.T @ yn
+    grams = [X[a:b].T @ X[a:b] for a, b in zip(edges[:-1], edges[1:])]
+    G = X.T @ X
     ridge = _ridge(G)
+    fits = [_target(X, y, edges) for y in targets]
     sups = supports(k, max_terms)
-    holdout, coef = [], []
+    holdout, coef = [[] for _ in fits], [[] for _ in fits]
     for S in sups:
-        size = S.shape[1]
         rows, cols = S[:, :, None], S[:, None, :]
-        eye = ridge * np.eye(size)
-        err = np.zeros(len(S))
-        for Gi, hi, yyi in parts:
-            if yyi <= 0:
-                continue
-            xi = _spd_solve((G - Gi)[rows, cols] + eye, (h - hi)[S])
-            held = yyi - 2.0 * np.einsum("si,si->s", xi, hi[S]) \
-                + np.einsum("si,sij,sj->s", xi, Gi[rows, cols], xi)
-            err += np.maximum(held, 0.0) / yyi
-        holdout.append(err / len(parts))
-        coef.append(_spd_solve(G[rows, cols] + eye, h[S]) * ys / col[S])
-    return SupportScan(sups, holdout, coef, G, h, float(yn @ yn), col, ys, n)
+        eye = ridge * np.eye(S.shape[1])
+        for t, err in enumerate(_holdout(G, grams, fits, S, eye)):
+            holdout[t].append(err / len(grams))
+        L = _cholesky(G[rows, cols] + eye)
+        for t, f in enumerate(fits):
+            coef[t].append(_cholesky_solve(L, f.moment[S]) * f.scale / col[S])
+    return [SupportScan(sups, holdout[t], coef[t], G, f.moment, f.energy, col, f.scale, n)
+            for t, f in enumerate(fits)]
+
+
+def _holdout(G: np.ndarray, grams: list, fits: list, S: np.ndarray, eye: np.ndarray) -> list:
+    """Per target, the sum over blocks of the relative hold-out error of every support ``S``."""
+    rows, cols = S[:, :, None], S[:, None, :]
+    errs = [np.zeros(len(S)) for _ in fits]
+    for b, Gi in enumerate(grams):
+        used = [t for t, f in enumerate(fits) if f.parts[b][1] > 0]
+        if not used:
+            continue
+        L, Gb = _cholesky((G - Gi)[rows, cols] + eye), Gi[rows, cols]
+        for t in used:
+            f = fits[t]
+            hi, yyi = f.parts[b]
+            xi = _cholesky_solve(L, (f.moment - hi)[S])
+            held = yyi - 2.0 * np.einsum("si,si->s", xi, hi[S]) + np.einsum("si,sij,sj->s", xi, Gb, xi)
+            errs[t] += np.maximum(held, 0.0) / yyi
+    return errs
 
 
 def select_subset(holdout, sups, complexity, tolerance: float) -> tuple[int, int]:
@@ -303,11 +351,14 @@ class SubsetRegression:
         self.n_blocks = n_blocks
         self.tolerance = tolerance
 
-    def fit(self, Theta, y, complexity=None) -> SubsetRegression:
-        """``Theta`` (n, k), ``y`` (n,); ``complexity`` (k,) per-term weights (default 0)."""
+    def fit(self, Theta, y, complexity=None, scan: SupportScan | None = None) -> SubsetRegression:
+        """``Theta`` (n, k), ``y`` (n,); ``complexity`` (k,) per-term weights (default 0);
+        ``scan``: the :func:`scan_supports` of ``Theta`` and ``y`` with this regression's
+        settings where already computed (e.g. by :func:`scan_targets`)."""
         Theta = np.asarray(Theta, dtype=np.float64)
         k = Theta.shape[1]
-        scan = scan_supports(Theta, y, self.max_terms, self.n_blocks)
+        if scan is None:
+            scan = scan_supports(Theta, y, self.max_terms, self.n_blocks)
         weight = np.zeros(k) if complexity is None else np.asarray(complexity, dtype=np.float64)
         pick, row = select_subset(scan.holdout, scan.supports, weight, self.tolerance)
         support = scan.supports[pick][row]
