@@ -285,24 +285,28 @@ def scan_targets(Theta, targets, max_terms: int = 4, n_blocks: int = 5) -> list[
     for S in sups:
         rows, cols = S[:, :, None], S[:, None, :]
         eye = ridge * np.eye(S.shape[1])
-        for t, err in enumerate(_holdout(G, grams, fits, S, eye)):
+        GS = G[rows, cols]
+        for t, err in enumerate(_holdout(GS, grams, fits, S, eye)):
             holdout[t].append(err / len(grams))
-        L = _cholesky(G[rows, cols] + eye)
+        L = _cholesky(GS + eye)
         for t, f in enumerate(fits):
             coef[t].append(_cholesky_solve(L, f.moment[S]) * f.scale / col[S])
     return [SupportScan(sups, holdout[t], coef[t], G, f.moment, f.energy, col, f.scale, n)
             for t, f in enumerate(fits)]
 
 
-def _holdout(G: np.ndarray, grams: list, fits: list, S: np.ndarray, eye: np.ndarray) -> list:
-    """Per target, the sum over blocks of the relative hold-out error of every support ``S``."""
+def _holdout(GS: np.ndarray, grams: list, fits: list, S: np.ndarray, eye: np.ndarray) -> list:
+    """Per target, the sum over blocks of the relative hold-out error of every support ``S``
+    (``GS``: the Gram blocks of all rows per support; ``GS - Gb`` is ``(G - G_b)[S, S]``
+    elementwise, the same numbers)."""
     rows, cols = S[:, :, None], S[:, None, :]
     errs = [np.zeros(len(S)) for _ in fits]
     for b, Gi in enumerate(grams):
         used = [t for t, f in enumerate(fits) if f.parts[b][1] > 0]
         if not used:
             continue
-        L, Gb = _cholesky((G - Gi)[rows, cols] + eye), Gi[rows, cols]
+        Gb = Gi[rows, cols]
+        L = _cholesky(GS - Gb + eye)
         for t in used:
             f = fits[t]
             hi, yyi = f.parts[b]
