@@ -169,3 +169,32 @@ def test_the_small_blocks_eigenvalues_are_lapacks_and_a_double_diagonal_goes_to_
         assert np.allclose(np.sort_complex(g), np.sort_complex(want), rtol=0, atol=1e-9)
     assert np.array_equal(got[4], np.linalg.eigvals(S[4]))  # the double one is LAPACK's itself
     assert np.abs(got[0] - np.diag(S[0])).max() > 1e-6  # the off-diagonal part did move them
+
+
+def test_the_small_blocks_stop_when_the_diagonal_is_their_eigenvalues(monkeypatch):
+    """Off-diagonal 1e-2 of the gaps: after two similarity steps the off-diagonal part is
+    ~1e-10 relative, its second-order shift of the diagonal ~1e-19: the diagonal is then the
+    eigenvalues to rounding (a third step, to off-diagonal <= 2^-52, changes nothing)."""
+    rng = np.random.default_rng(7)
+    k = 40
+    d = rng.uniform(-300, 50, k) + 1j * rng.uniform(-1000, 5000, k)
+    gap = np.abs(d[:, None] - d[None, :])[~np.eye(k, dtype=bool)].min()
+    S = np.array([np.diag(d) + 1e-2 * gap * (rng.standard_normal((k, k)) + 1j * rng.standard_normal((k, k)))
+                  for _ in range(4)])
+    solves = []
+    solve = np.linalg.solve
+    monkeypatch.setattr(np.linalg, "solve", lambda a, b: solves.append(1) or solve(a, b))
+    got = continuation._small_eigenvalues(S)
+    assert len(solves) == 2  # three before: until the off-diagonal part was below 2^-52
+    for g, s in zip(got, S):
+        want = np.linalg.eigvals(s)
+        assert np.abs(g[:, None] - want[None, :]).min(axis=1).max() <= 1e-13 * np.abs(want).max()
+        assert np.abs(want[:, None] - g[None, :]).min(axis=1).max() <= 1e-13 * np.abs(want).max()
+
+
+def test_a_small_shift_with_a_large_step_is_not_taken_for_the_eigenvalues():
+    # [[0, e], [f, 1]]: shift |e f| / 1 tiny, but |Z_21| = |f| = 0.5 is not a small step
+    T = np.array([[[0.0, 1e-30], [0.5, 1.0]], [[0.0, 1e-30], [1e-5, 1.0]]], dtype=complex)
+    Z = np.array([[[0.0, 1e-30], [-0.5, 0.0]], [[0.0, 1e-30], [-1e-5, 0.0]]], dtype=complex)
+    assert continuation._diagonal_is_eigenvalues(T, Z, np.ones(2)).tolist() == [False, True]
+    assert not continuation._diagonal_is_eigenvalues(T * np.nan, Z, np.ones(2)).any()

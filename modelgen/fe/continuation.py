@@ -61,6 +61,8 @@ MAX_CONDITION = 1e8
 MARGIN = 0.25
 #: similarity steps for the small block's eigenvalues before LAPACK takes it
 SMALL_STEPS = 6
+#: largest step entry |Z_ij| at which the second-order shift of the diagonal bounds its distance to the eigenvalues
+SMALL_Z = 1e-4
 
 
 def order(coef: np.ndarray) -> np.ndarray:
@@ -302,10 +304,12 @@ def _small_eigenvalues(S: np.ndarray) -> np.ndarray:
     """Eigenvalues of the small blocks ``S`` (n, k, k), each nearly diagonal (the band's
     reference eigenvalues plus the set's change): by similarities ``(I + Z)^{-1} S (I + Z)``
     with ``Z_ij = s_ij / (s_jj - s_ii)`` (off-diagonal), which remove the off-diagonal part
-    to first order, so that it falls quadratically (3 steps on the examples). A block is
-    done when every off-diagonal entry is at most 2^-52 of its largest entry (the diagonal
-    is then its eigenvalues to rounding); a block that does not get there in
-    :data:`SMALL_STEPS` steps (close diagonal entries, a singular step) goes to LAPACK."""
+    to first order, so that it falls quadratically (2 steps on the examples). A block is
+    done when its diagonal is its eigenvalues to rounding: every off-diagonal entry at most
+    2^-52 of its largest entry, or (:func:`_diagonal_is_eigenvalues`) the second-order shift
+    of each diagonal entry, ``sum_j |s_ij| |Z_ji|``, at most 2^-52 of it with ``|Z| <=``
+    :data:`SMALL_Z` (the higher orders then smaller still); a block that does not get there
+    in :data:`SMALL_STEPS` steps (close diagonal entries, a singular step) goes to LAPACK."""
     n, k, _ = S.shape
     out = np.empty((n, k), dtype=complex)
     if not n:
@@ -316,21 +320,32 @@ def _small_eigenvalues(S: np.ndarray) -> np.ndarray:
     done = np.zeros(n, dtype=bool)
     T = S
     with np.errstate(all="ignore"):
-        for _ in range(SMALL_STEPS):
+        for step in range(SMALL_STEPS + 1):
             d = T[:, i, i]
             Z = T / (d[:, None, :] - d[:, :, None])
             Z[:, i, i] = 0
+            if step:
+                done = _diagonal_is_eigenvalues(T, Z, scale)
+                if done.all() or step == SMALL_STEPS:
+                    break
             Z += eye
             try:
                 T = np.linalg.solve(Z, T @ Z)
             except np.linalg.LinAlgError:
                 break
-            off = np.abs(T)
-            off[:, i, i] = 0
-            done = off.reshape(n, -1).max(axis=1) <= 2.0 ** -52 * scale  # a NaN never passes
-            if done.all():
-                break
     out[done] = T[done][:, i, i]
     if not done.all():
         out[~done] = np.linalg.eigvals(S[~done])
     return out
+
+
+def _diagonal_is_eigenvalues(T: np.ndarray, Z: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """Per block of ``T`` (n, k, k) with the next step's ``Z`` (its diagonal 0): whether the
+    diagonal is the eigenvalues to rounding (:func:`_small_eigenvalues`); a NaN never passes."""
+    n, k, _ = T.shape
+    off = np.abs(T)
+    off[:, np.arange(k), np.arange(k)] = 0
+    tiny = off.reshape(n, -1).max(axis=1) <= 2.0 ** -52 * scale
+    z = np.abs(Z)
+    shift = np.einsum("nij,nji->ni", off, z).max(axis=1)
+    return tiny | ((shift <= 2.0 ** -52 * scale) & (z.reshape(n, -1).max(axis=1) <= SMALL_Z))
