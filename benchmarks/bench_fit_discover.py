@@ -30,7 +30,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from bench_run import SOURCES, _env, _load, _python, _source_path, export_revision
+from bench_run import _env, _implementations, _load, _python, _source_path
 
 TARGET = 60.0
 OUTPUTS = ("discovery.csv", "discovery_terms.csv", "parameters.csv")
@@ -71,12 +71,7 @@ def main() -> int:
     print(f"start: {_load()}", flush=True)
     with tempfile.TemporaryDirectory(prefix="modelgen-bench-") as tmp:
         tmp = Path(tmp)
-        impls = {"current": sys.executable}
-        if args.baseline_python:
-            impls["baseline"] = args.baseline_python
-        elif args.baseline_rev:
-            impls["baseline"] = f"{sys.executable}@{args.baseline_rev}"
-            SOURCES[impls["baseline"]] = export_revision(args.baseline_rev, tmp / "baseline-src")
+        impls = _implementations(args, tmp)
         runs = {name: [] for name in impls}
         for k in range(args.repeat):
             for name, python in impls.items():
