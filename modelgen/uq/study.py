@@ -456,17 +456,6 @@ def _mark_without_scale(records: list[AppRecord], scale: np.ndarray) -> None:
             rec.reason = "no scale factor: the application's mean matched quantity is not positive"
 
 
-def _sequence_result(sequence) -> longrun.LongRun | None:
-    """The result of a model's sequence model (:func:`.longrun.long_run_soon`, which :func:`_run`
-    starts with the restricted likelihoods of its grid models in a worker process where the
-    executor has one to spare, its workers idle once the fits are done: the statistics stage's
-    largest cost, 0.2 s per model, runs while this process summarises; the worker needs no
-    scipy.special, which this process has imported during the fits), or None (computed by
-    :func:`.sampling.interval`) where there is none. A worker that failed: the likelihoods are
-    computed here (the same function: the same numbers)."""
-    return None if sequence is None else sequence.result()
-
-
 def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | None = None,
                design: np.ndarray | None = None, sequence=None) -> dict:
     """The summary.json entry of one model: P(stable) nominal/min/max, the fuzzy alpha-cuts
@@ -474,7 +463,9 @@ def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | No
     ``block``: the model's block length and the series that set it
     (:func:`model_block_length`); None chooses it from this model's curves alone. ``design``
     (n, k): the applications' design covariates for the sequence model (:func:`.longrun.design_features`);
-    ``sequence``: its pending sequence model (:func:`.longrun.long_run_soon`), or None."""
+    ``sequence``: its pending sequence model (:func:`.longrun.long_run_soon`: its restricted
+    likelihoods in a worker where the executor had one to spare, computed here where the
+    worker failed), or None (computed by :func:`.sampling.interval`)."""
     valid = np.isfinite(ms.nominal)
     g = ms.grid
     fuzzy_entry = _fuzzy_summary(g, ms.values[valid])
@@ -503,7 +494,7 @@ def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | No
         "fuzzy": fuzzy_entry,
         "bootstrap": _bootstrap_summary(boot, meta, block),
         "sampling": sampling.interval(ms.nominal, boot["nominal"], meta, opts.ci_level, opts.seed, design,
-                                      _sequence_result(sequence)),
+                                      None if sequence is None else sequence.result()),
         "max_real": {"nominal": cdf.moments(ms.nominal), "min": cdf.moments(ms.lower),
                      "max": cdf.moments(ms.upper)},
         "band": band,
