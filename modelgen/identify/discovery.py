@@ -339,7 +339,7 @@ def _select(reg, Theta: np.ndarray, y: np.ndarray, setup: DiscoverySetup, settin
     return scan if scan is not None else scan_supports(Theta, y, settings.max_terms, settings.n_blocks)
 
 
-def _joint_scans(lib, values: dict, derivs: dict, rows: np.ndarray, states, reg, settings: DiscoveryOptions,
+def _joint_scans(lib, matrices: list, derivs: dict, rows: np.ndarray, states, reg, settings: DiscoveryOptions,
                  keep_scans: bool) -> dict:
     """{state: SupportScan} of every rate at once where the rates share one library
     (:func:`~.sparse.scan_targets`: the Gram matrices and their factors formed once; the same
@@ -349,7 +349,7 @@ def _joint_scans(lib, values: dict, derivs: dict, rows: np.ndarray, states, reg,
         return {}
     if isinstance(reg, SubsetRegression) and (reg.max_terms, reg.n_blocks) != (settings.max_terms, settings.n_blocks):
         return {}
-    Theta = lib.evaluate(values, 0)[rows]
+    Theta = matrices[0]
     ys = [derivs[state][rows] for state in states]
     if not np.all(np.isfinite(Theta)) or not all(np.all(np.isfinite(y)) for y in ys):
         return {}
@@ -395,9 +395,10 @@ def scan_application(app, setup: DiscoverySetup, options=None, settings=None, si
     result.excited = bool(result.variation >= settings.min_variation)
     reg = regression or SubsetRegression(settings.max_terms, settings.n_blocks, settings.tolerance)
     data = {}
-    joint = _joint_scans(lib, values, derivs, rows, prepared.states, reg, settings, keep_scans)
+    matrices = _library_matrices(lib, values, rows, len(prepared.states))
+    joint = _joint_scans(lib, matrices, derivs, rows, prepared.states, reg, settings, keep_scans)
     for j, state in enumerate(prepared.states):
-        Theta = lib.evaluate(values, j)[rows]
+        Theta = matrices[j]
         y = derivs[state][rows]
         if not np.all(np.isfinite(Theta)) or not np.all(np.isfinite(y)):
             result.status, result.reason = "failed", f"non-finite library or derivative of {state}"
@@ -408,6 +409,18 @@ def scan_application(app, setup: DiscoverySetup, options=None, settings=None, si
         data[state] = RateScan(scan if keep_scans else _compact(scan), tau)
     _adopt_own_selection(result, prepared.states)
     return result, data
+
+
+def _library_matrices(lib, values: dict, rows: np.ndarray, n_rates: int) -> list:
+    """The library matrix of each of the first ``n_rates`` rates at ``rows``, evaluated once per
+    distinct set of terms (rates of the same terms share one matrix: the joint scan and each
+    rate's own selection read the same)."""
+    by_terms = {}
+    for j in range(n_rates):
+        terms = lib.rates[j].exponents
+        if terms not in by_terms:
+            by_terms[terms] = lib.evaluate(values, j)[rows]
+    return [by_terms[lib.rates[j].exponents] for j in range(n_rates)]
 
 
 def _compact(scan):
