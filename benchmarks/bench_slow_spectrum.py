@@ -21,6 +21,7 @@ Prints robust SD(z) / coverage % of ``estimate ± 1.96 se`` per parameter for th
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 
 import numpy as np
 
@@ -29,7 +30,7 @@ from modelgen.data.read import Application
 from modelgen.identify import slow_misfit
 from modelgen.identify.base import FitOptions, prepare
 from modelgen.identify.calibration import robust_sd
-from modelgen.identify.fit import fit_applications, fit_procedure
+from modelgen.identify.fit import fit_applications
 
 NAMES = ("mu_s", "mu_k", "v_s")
 
@@ -55,42 +56,29 @@ def _se(fits) -> np.ndarray:
                      for f in fits])
 
 
-def _white(raw) -> np.ndarray:
-    """The white model's standard errors from the fits' noise covariances and their
-    statistics (:func:`slow_misfit.pool`, ``spectrum="white"``)."""
-    stats = [f.diagnostics.get(slow_misfit.KEY) for f in raw]
-    variances = slow_misfit.pool([s for s, f in zip(stats, raw) if s is not None and f.status == "ok"],
-                                 spectrum="white")
-    out = []
-    for f, s in zip(raw, stats):
-        cov = np.asarray(f.covariance, dtype=np.float64)
-        if s is not None and variances:
-            cov = cov + slow_misfit.added_covariance(s, variances, list(f.params))
-        out.append([np.sqrt(abs(cov[list(f.params).index(n), list(f.params).index(n)])) for n in NAMES])
-    return np.array(out)
+def _pooled(raw, spectrum: str) -> list:
+    """Copies of the fits ``raw`` with their procedure's slow misfit added by the driver's own
+    step (:func:`slow_misfit.apply`) under the model ``spectrum``; ``raw`` is left as it is."""
+    fits = [replace(f, diagnostics=dict(f.diagnostics)) for f in raw]
+    slow_misfit.apply(fits, spectrum=spectrum)
+    return fits
 
 
 def run(seeds, period: float) -> dict:
-    """z per column (noise, product, white) over the procedures of ``seeds``."""
+    """z per column (noise, product, white) over the procedures of ``seeds``: one fit of each
+    application (the driver's per-application pass, its slow-misfit statistics kept), its
+    noise-only covariance, and the covariances of the two models of the slow error."""
     law = load_model("hoffmann_stribeck").law
     z = {"noise": [], "product": [], "white": []}
     for seed in seeds:
         truth, apps = procedure(seed, period)
-        product = fit_procedure(apps, law, options=FitOptions(strategy="algebraic"))
-        noise = fit_procedure(apps, law, options=FitOptions(strategy="algebraic", slow_misfit=False))
-        raw = _raw(apps, law)
-        ok = [i for i, f in enumerate(product) if f.status == "ok"]
-        err = np.array([[product[i].params[n] - truth[n] for n in NAMES] for i in ok])
-        z["product"].append(err / _se([product[i] for i in ok]))
-        z["noise"].append(err / _se([noise[i] for i in ok]))
-        z["white"].append(err / _white(raw)[ok])
+        raw = [row["law"] for row in fit_applications(apps, {"law": prepare(law)}, FitOptions(strategy="algebraic"))]
+        fits = {"noise": raw, "product": _pooled(raw, slow_misfit.SPECTRUM), "white": _pooled(raw, "white")}
+        ok = [i for i, f in enumerate(raw) if f.status == "ok"]
+        err = np.array([[raw[i].params[n] - truth[n] for n in NAMES] for i in ok])
+        for name, each in fits.items():
+            z[name].append(err / _se([each[i] for i in ok]))
     return {k: np.vstack(v) for k, v in z.items()}
-
-
-def _raw(apps, law):
-    """The fits with their slow-misfit statistics kept, not pooled (``fit_applications``, the
-    driver's per-application pass)."""
-    return [row["law"] for row in fit_applications(apps, {"law": prepare(law)}, FitOptions(strategy="algebraic"))]
 
 
 def summary(z: np.ndarray) -> str:

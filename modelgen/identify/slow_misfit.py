@@ -304,16 +304,17 @@ def added_covariance(stat: dict, variances: dict, params: list) -> np.ndarray:
     return out
 
 
-def apply(records: list) -> dict:
+def apply(records: list, spectrum: str = SPECTRUM) -> dict:
     """Add each record's share of its procedure's slow misfit (:func:`pool` over the records
     that are ``ok`` and carry :func:`statistics`: ``diagnostics[KEY]`` of an
     ``ApplicationFit``, the attribute ``slow_misfit`` of the study's record) to its
     ``covariance`` (law parameters' order, as ``params``), in place, with its least-squares
     intervals ``estimate ± 1.96 se`` where it has ``intervals``; the statistics are then
-    dropped from the record. Returns the pooled variances (output -> (Q,))."""
+    dropped from the record. ``spectrum``: :func:`pool`'s model of the slow error (the fits':
+    :data:`SPECTRUM`). Returns the pooled variances (output -> (Q, Q), or (Q,) for ``white``)."""
     stats = [_take(rec) for rec in records]
     used = [s for s, rec in zip(stats, records) if s is not None and getattr(rec, "status", "") == "ok"]
-    variances = pool(used)
+    variances = pool(used, spectrum=spectrum)
     if not any(np.any(v > 0) for v in variances.values()):
         return variances
     for rec, s in zip(records, stats):
