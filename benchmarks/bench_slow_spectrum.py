@@ -6,11 +6,11 @@ parameters ``mu_s = 0.5 e^{0.1 z}``, ``mu_k = 0.38 e^{0.1 z}``, ``v_s = 0.5 e^{0
 (speed linear in time), each with the shipped law ``mu_k + (mu_s − mu_k) exp(−v/v_s)``
 (``modelgen/models/stribeck.toml``) plus a sinusoidal misfit of ``--period`` s, random phase
 and amplitude N(0, 0.004) per application, plus white noise of 0.002. Each procedure is
-fitted by ``modelgen.identify.fit.fit_procedure`` (algebraic least squares, the slow misfit
-on: the product's standard errors; and off: the noise's), and z = (estimate − the
-generator's parameter) / se over the procedures' applications; ``--spectrum white`` repeats
-the product with the white model of the slow error (``slow_misfit.pool(...,
-spectrum="white")``, the fits' before), from the same fits' statistics.
+fitted once by the driver's per-application pass (``fit_applications``, algebraic least
+squares), and z = (estimate − the generator's parameter) / se over the procedures'
+applications with three standard errors of the same fits: the noise's alone, the product's
+(the procedure's slow misfit added by ``slow_misfit.apply``) and the white model of the slow
+error (``apply(..., spectrum="white")``, the fits' before).
 
     python benchmarks/bench_slow_spectrum.py [--period 7] [--seeds 30] [--first-seed 5000] [--split 15]
 
