@@ -27,8 +27,9 @@ friction follows the Ostermeyer law with parameters of its own,
 
 **The truth** of the study (``docs/study.md``, *The method*): the similarity factor
 ``s = q_model / q_ref`` with ``q_model = |F_n0 v_belt|`` of the Hoffmann model at its
-default mechanics with the law file's default parameters (tribometer units) mapped by
-this ``s`` (the fixed point; there the model's coefficient is the law's steady value at
+default mechanics with the procedure's law — per parameter the median over applications of
+the true parameters (tribometer units), the truth of what the study takes from its fits —
+mapped by this ``s`` (the fixed point; there the model's coefficient is the law's steady value at
 ``q_ref``, ``gamma (T0 + epsilon q_ref) / (beta + q_ref)``, and ``F_n0`` follows from the
 statics, solved here), ``q_ref`` the median over applications of each application's mean ``F_n v`` over
 its loaded phase (the true inputs, force above 5 % of the plateau). Per application the true
@@ -164,14 +165,15 @@ def max_re(matrix: np.ndarray) -> float:
     return float(np.max(np.linalg.eigvals(matrix).real))
 
 
-def q_model(q_ref: float | None = None) -> float:
-    """|F_n0 v_belt| of the model at its default mechanics: with the law file's default
-    parameters as they are (``q_ref`` None), or mapped to model units by the similarity
-    whose factor it defines (the fixed point ``s = q_model / q_ref``: the mapped law is the
-    tribometer law at ``q_ref``, so ``mu_0`` is its steady value there)."""
+def q_model(q_ref: float | None = None, law: dict | None = None) -> float:
+    """|F_n0 v_belt| of the model at its default mechanics: with the law ``law`` (tribometer
+    units; None: the law file's defaults) as it is (``q_ref`` None), or mapped to model units
+    by the similarity whose factor it defines (the fixed point ``s = q_model / q_ref``: the
+    mapped law is the tribometer law at ``q_ref``, so ``mu_0`` is its steady value there)."""
+    law = LAW_DEFAULTS if law is None else law
     if q_ref is None:
-        return abs(steady_state(LAW_DEFAULTS)[4])
-    mu0 = steady_mu_tribometer(LAW_DEFAULTS, q_ref)
+        return abs(steady_state(law)[4])
+    mu0 = steady_mu_tribometer(law, q_ref)
     return abs(-MECH["k2"] * static_x(mu0)[1] * MECH["v_belt"])
 
 
@@ -286,7 +288,7 @@ def generate(seed: int, n: int, path: Path | None = None, replicates: int = 400,
     if path is not None:
         write_csv(path, rows)
     q_ref = float(np.median([a["q"] for a in truth]))
-    s = q_model(q_ref) / q_ref
+    s = q_model(q_ref, {k: float(np.median([a[k] for a in truth])) for k in PARAMS}) / q_ref
     stable = []
     for a in truth:
         pm = to_model({k: a[k] for k in PARAMS}, s)

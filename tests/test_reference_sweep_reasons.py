@@ -97,20 +97,31 @@ def test_a_sweep_of_only_found_points_has_no_note():
 def test_the_study_says_where_the_sweep_has_no_operating_point(tmp_path, capsys):
     """End to end: summary.json, the report (which failed before on the null P(stable)) and
     the console. Eight applications of ``modelgen data synth --seed 3 --duration 10``: their
-    levels 170 ... 696 W put the sweep's third reference value at 214.9 W (T_p0 = 2169 C)."""
+    levels 170 ... 696 W put the sweep's third reference value at 214.9 W. The gap is placed
+    at the steady contact temperature there of the law the operating point is computed with
+    (the procedure's identified law, read from a first study whose gap no state reaches)."""
     from modelgen.data import synthesize
 
     data = tmp_path / "procedure.csv"
     synthesize(data, n_applications=8, seed=3, duration=10.0)
-    model = _gap_model(tmp_path, 2169.0, 10.0)
+    first = tmp_path / "first"
+    assert main(["run", "--data", str(data), "--models", str(_gap_model(tmp_path, -1e4, 10.0)), "--out", str(first),
+                 "--bootstrap", "20", "--identification-draws", "0", "--quiet"]) == 0
+    result = json.loads((first / "summary.json").read_text())["results"]["m_gap"]
+    law = result["similarity"]["law"]["parameters"]
+    q3 = result["reference_sensitivity"]["q_ref"][2]
+    centre = round(law["T0"] + law["epsilon"] * q3, 2)           # T_p0 at the fixed point, law's steady state
+    half = 0.25 * law["epsilon"] * (q3 - result["reference_sensitivity"]["q_ref"][1])   # the neighbours outside
+    model = _gap_model(tmp_path, centre, half)
     out = tmp_path / "out"
+    capsys.readouterr()
     assert main(["run", "--data", str(data), "--models", str(model), "--out", str(out),
                  "--bootstrap", "100", "--identification-draws", "50"]) == 0
     console = capsys.readouterr().out
     ref = json.loads((out / "summary.json").read_text())["results"]["m_gap"]["reference_sensitivity"]
     assert ref["n_without_operating_point"] == 1 and ref["p_stable"][2] is None and ref["n_valid"][2] is None
     assert ref["q_ref"][2] == pytest.approx(214.888, rel=1e-4)
-    assert "contact temperature in the gap 2159-2179 C" in ref["reasons"][2]
+    assert f"contact temperature in the gap {centre - half:g}-{centre + half:g} C" in ref["reasons"][2]
     assert all(r == "" for i, r in enumerate(ref["reasons"]) if i != 2)
     assert all(p is not None for i, p in enumerate(ref["p_stable"]) if i != 2)
     assert f"m_gap: warning: reference sweep: {ref['note']}" in console

@@ -127,8 +127,15 @@ def test_operating_point_choices_run_end_to_end(tiny, tmp_path, choice):
         law = modelgen.load_model("hoffmann_ostermeyer").symbolic.friction_law
         q = {a.id: scaling.application_quantity(a, law) for a in open_procedure(tiny).applications()}
 
+        # the operating point's law: the median of the applications fitted ok
+        law_used = res["similarity"]["law"]
+        fitted = [r for r in rows if r["status"] == "ok"]
+        assert law_used["source"] == "fitted median" and law_used["n_applications"] == len(fitted)
+        p = {k: float(np.median([float(r[k]) for r in fitted])) for k in NAMES}
+        assert law_used["parameters"] == pytest.approx(p, rel=1e-12)
+
         def fixed_point(q_i):
-            mu = 0.0736 * (20.0 + 10.0 * q_i) / (10.0 + q_i)
+            mu = p["gamma"] * (p["T0"] + p["epsilon"] * q_i) / (p["beta"] + q_i)
             x2 = np.linalg.solve([[17.5 + 5.0, -5.0 + mu * 18.0], [-5.0, 18.0 + 5.0]], [0.0, -9.81])[1]
             return -18.0 * x2 / q_i
 

@@ -13,7 +13,9 @@ inputs in the model. With
 applications of each application's mean ``q`` on the measured inputs), a parameter's
 model value is ``p * s**e_quantity``. ``q_model`` is ``q`` at the model's operating
 point: its steady state at the default mechanics *with the law mapped by this s*
-(:func:`mapped_operating_point`), so ``s`` is the fixed point ``s = q_model(s) / q_ref``.
+(:func:`mapped_operating_point`), so ``s`` is the fixed point ``s = q_model(s) / q_ref``;
+the law there is the procedure's identified one (:func:`representative_law`), so that ``s``
+follows a change of the data's units exactly.
 The law's default parameters are in tribometer units; evaluated unmapped at the model's
 inputs they would put the model at an operating point that depends on the units the
 model is written in. At the fixed point the model's steady coefficient is the law's at
@@ -276,13 +278,16 @@ def _reasons(evaluator, params: dict, n: int) -> np.ndarray:
     return np.broadcast_to(np.asarray(why, dtype=object), (n,)).copy()
 
 
-def mapped_operating_point(model, evaluator, q_ref, strict: bool = True, start=None) -> dict:
+def mapped_operating_point(model, evaluator, q_ref, strict: bool = True, start=None, law_parameters=None) -> dict:
     """The model's operating point with its law mapped to model units: the fixed point
     ``s = q_model(s) / q_ref``, for one reference value or an array of them (K,).
 
     ``q_model(s)``: the matched quantity at the model's steady state (mechanics at their
-    defaults) with the law's default parameters (tribometer units) mapped by ``s``
-    (:func:`to_model_units`). Solved by secant steps on ``log s``, to
+    defaults) with the law's parameters ``law_parameters`` (name -> float, tribometer units;
+    None or a name left out: the law file's default) mapped by ``s`` (:func:`to_model_units`).
+    The study passes the procedure's identified law (:func:`representative_law`): the law
+    file's defaults are a fit's start, in whatever units its author measured in, and an
+    operating point computed with them would move with the units of the data. Solved by secant steps on ``log s``, to
     :data:`FIXED_POINT_RTOL`, from ``start``: None, the first ``q_ref`` from ``s_0 =
     q_model(1) / q_ref`` (the law unmapped) and every other from the first's fixed point
     ``s_1``, the mapped estimate ``s_1 q_ref,1 / q_ref`` (exact where the model's ``q`` does
@@ -292,7 +297,7 @@ def mapped_operating_point(model, evaluator, q_ref, strict: bool = True, start=N
     ``"unmapped"``, every ``q_ref`` from ``s = 1``. Returns ``{"s", "q", "inputs": name ->
     (K,), "iterations" (the most any stage took), "reason": (K,) "" where converged}``
     (arrays, or floats for a scalar ``q_ref``; ``"unmapped"``: ``{"inputs", "q"}`` at ``s =
-    1``, the law's defaults used as model units; None when no ``q_ref`` started there).
+    1``, the law used as model units; None when no ``q_ref`` started there).
     ``strict``: a :class:`~modelgen.errors.UserError` (one line naming the
     mechanics file, the reference value and why) where the fixed point is not found; else
     NaN there and the reason.
@@ -300,7 +305,8 @@ def mapped_operating_point(model, evaluator, q_ref, strict: bool = True, start=N
     law = _law_of(model)
     scalar = np.ndim(q_ref) == 0
     q_ref = np.atleast_1d(np.asarray(q_ref, dtype=np.float64))
-    defaults = {k: np.full(q_ref.size, float(model.parameters[k])) for k in law.parameter_names}
+    given = law_parameters or {}
+    defaults = {k: np.full(q_ref.size, float(given.get(k, model.parameters[k]))) for k in law.parameter_names}
     state = _FixedPoint(model, evaluator, law, defaults, q_ref)
     state.solve(start)
     if strict and state.reason.any():
@@ -313,17 +319,19 @@ def mapped_operating_point(model, evaluator, q_ref, strict: bool = True, start=N
             "unmapped": state.unmapped}
 
 
-def median_and_application_points(model, evaluator, q_median: float, q_apps) -> tuple[dict, np.ndarray]:
+def median_and_application_points(model, evaluator, q_median: float, q_apps,
+                                  law_parameters=None) -> tuple[dict, np.ndarray]:
     """The fixed points at the median ``q_ref`` and at every application's own level at once:
     ``(point, s_apps)``, ``point`` the :func:`mapped_operating_point` result over ``[q_median,
     q_apps[ok]...]`` (index 0 the median's, solved from ``s = 1``, the applications' from the
     median's fixed point), ``s_apps`` (n,) each application's own factor
     ``s_i = q_model(s_i) / q_i`` (NaN where ``q_i`` is not a positive number). A fixed point
     not found, at the median or at an application's level, is refused in one line naming the
-    mechanics file and the application."""
+    mechanics file and the application. ``law_parameters``: as for :func:`mapped_operating_point`."""
     q_apps = np.asarray(q_apps, dtype=np.float64)
     ok = np.isfinite(q_apps) & (q_apps > 0)
-    fixed = mapped_operating_point(model, evaluator, np.concatenate([[q_median], q_apps[ok]]), strict=False)
+    fixed = mapped_operating_point(model, evaluator, np.concatenate([[q_median], q_apps[ok]]), strict=False,
+                                   law_parameters=law_parameters)
     reason, where = fixed["reason"], str(model.spec.mechanics.path)
     if reason[0]:
         raise UserError(f"no operating point of {model.name!r} under the similarity map at the median q_ref = "
@@ -336,6 +344,20 @@ def median_and_application_points(model, evaluator, q_median: float, q_apps) -> 
     s = np.full(q_apps.size, np.nan)
     s[ok] = fixed["s"][1:]
     return fixed, s
+
+
+def representative_law(records, names) -> tuple[dict | None, int]:
+    """The procedure's identified law for its operating point: per parameter, the median over
+    the applications fitted ``ok`` of their identified values (tribometer units), and how many
+    there were; ``(None, 0)`` when none was (the law file's defaults are then used).
+
+    The median commutes with every change of units (a positive factor, an offset), so the
+    operating point, and every result mapped through it, does not depend on the units of the
+    measurement file's columns as long as the law's ``[similarity]`` carries them."""
+    rows = [r.params for r in records if r.status == "ok" and all(np.isfinite(r.params.get(k, np.nan)) for k in names)]
+    if not rows:
+        return None, 0
+    return {k: float(np.median([p[k] for p in rows])) for k in names}, len(rows)
 
 
 def _law_of(model):

@@ -4,9 +4,11 @@ A law identified on a tribometer runs in the brake model at the model's own oper
 point (the mechanics file's ``[operating_point]``: steady sliding at the default
 mechanics). How its parameters get there is the law file's ``[similarity]``
 (:mod:`modelgen.data.scaling`): one factor ``s = q_model / q_ref`` of the matched quantity
-``q`` per application, ``q_model`` at the model's steady state with the law's defaults
-mapped by that ``s`` (the fixed point :func:`modelgen.data.scaling.mapped_operating_point`:
-independent of the units the model is written in). Three choices of ``q_ref``
+``q`` per application, ``q_model`` at the model's steady state with the procedure's identified
+law (:func:`modelgen.data.scaling.representative_law`: the median of the fitted applications'
+parameters; the law file's defaults only when none was fitted) mapped by that ``s`` (the
+fixed point :func:`modelgen.data.scaling.mapped_operating_point`: independent of the units
+the model and the data are written in). Three choices of ``q_ref``
 (``modelgen run --operating-point``):
 
 * ``median`` (default): ``q_ref`` is the median over the applications of each one's mean
@@ -68,6 +70,7 @@ class Similarity:
     entry: dict = field(default_factory=dict)
     s_median: float | None = None
     s_applications: np.ndarray | None = None
+    law_parameters: dict | None = None
 
 
 def check_choice(choice: str) -> str:
@@ -94,12 +97,15 @@ def check_declarations(models, choice: str) -> None:
                             "--operating-point model)", source=str(law.path))
 
 
-def similarity(apps, model, evaluator, choice: str = DEFAULT_CHOICE) -> Similarity:
+def similarity(apps, model, evaluator, choice: str = DEFAULT_CHOICE, records=None) -> Similarity:
     """The map of ``model``'s law for the applications ``apps`` (procedure order) under ``choice``.
 
     ``median`` and ``per-application`` need the law's ``[similarity]`` and the mechanics'
     ``[operating_point]`` (a one-line refusal naming the file otherwise); ``model`` needs
-    neither (the parameters are used as identified).
+    neither (the parameters are used as identified). ``records``: the applications' fits
+    (:class:`~modelgen.uq.tasks.AppRecord`); the operating point is computed with their
+    :func:`~modelgen.data.scaling.representative_law` (None, or none fitted: the law file's
+    defaults, said in the entry's ``law``).
     """
     from ..data import scaling
 
@@ -111,9 +117,10 @@ def similarity(apps, model, evaluator, choice: str = DEFAULT_CHOICE) -> Similari
     sim = scaling.require_similarity(law)
     q_apps = scaling.application_quantities(apps, law)
     q_median = scaling.reference_value(q_apps)
+    fitted, n_fitted = scaling.representative_law(records or (), law.parameter_names)
     # the law mapped by s: the fixed point s = q_model(s) / q_ref, at the median and at every
     # application's own level at once (the start of the iteration, s = 1, is the model choice's point)
-    fixed, s_apps = scaling.median_and_application_points(model, evaluator, q_median, q_apps)
+    fixed, s_apps = scaling.median_and_application_points(model, evaluator, q_median, q_apps, law_parameters=fitted)
     point = {"inputs": {k: float(v[0]) for k, v in fixed["inputs"].items()}, "q": float(fixed["q"][0])}
     q_model, s_median = point["q"], float(fixed["s"][0])
     if choice == "median":
@@ -129,13 +136,24 @@ def similarity(apps, model, evaluator, choice: str = DEFAULT_CHOICE) -> Similari
     p_ref = q_median if choice != "model" else q_model
     entry = {"s": s_median if choice != "model" else 1.0, "r_ref_model": q_model, "p_ref_tribometer_w": p_ref,
              "model": model.name, "quantity": sim["text"], "operating_point": point["inputs"],
-             "choice": choice, "q_ref_median": q_median,
-             "description": _description(choice, sim["text"], model.name, q_model, q_median, s_median, s, mapped)}
+             "choice": choice, "q_ref_median": q_median, "law": _law_entry(fitted, n_fitted),
+             "description": _description(choice, sim["text"], model.name, q_model, q_median, s_median, s, mapped,
+                                         "the procedure's identified law" if fitted else "the law's defaults")}
     if choice == "per-application":
         finite = s[np.isfinite(s)]
         entry["s_per_application"] = {"min": float(finite.min()), "median": float(np.median(finite)),
                                       "max": float(finite.max())} if finite.size else None
-    return Similarity(choice, s, q_model, q_apps, q_median, entry, s_median, s_apps)
+    return Similarity(choice, s, q_model, q_apps, q_median, entry, s_median, s_apps, fitted)
+
+
+def _law_entry(fitted: dict | None, n_fitted: int) -> dict:
+    """summary.json's record of the law the operating point was computed with."""
+    if fitted is None:
+        return {"source": "defaults", "n_applications": 0,
+                "meaning": "no application was fitted ok: the law file's defaults, as if in the data's units"}
+    return {"source": "fitted median", "n_applications": n_fitted, "parameters": fitted,
+            "meaning": "per parameter, the median of the identified values (tribometer units) of the applications "
+                       "fitted ok: independent of the units of the measurement file's columns"}
 
 
 def _entry_model_only(model) -> dict:
@@ -150,13 +168,13 @@ def _mapped(name: str, exponents: dict) -> str:
     return f"{name} unchanged" if e == 0 else f"{name}·s^{e:g}"
 
 
-def _description(choice, text, model, q_model, q_median, s_median, s, mapped) -> str:
+def _description(choice, text, model, q_model, q_median, s_median, s, mapped, law_text) -> str:
     if choice == "model":
         where = (f"the law's matched quantity {text} is {q_model:.4g} at the steady state of {model} at its "
-                 f"defaults (q_model)")
+                 f"default mechanics with {law_text} (q_model)")
     else:
         where = (f"the law's matched quantity {text} is {q_model:.4g} at the steady state of {model} at its "
-                 f"default mechanics with the law's defaults mapped by s (q_model, the fixed point "
+                 f"default mechanics with {law_text} mapped by s (q_model, the fixed point "
                  f"s = q_model(s) / q_ref: the model's steady coefficient is the law's at q_ref, in any units)")
     if choice == "median":
         how = (f"every application is mapped with one factor s = q_model / q_ref = {q_model:.4g} / "
@@ -323,7 +341,8 @@ def reference_sweep(ms, sim: Similarity, points: int = REFERENCE_POINTS) -> dict
     grid = np.unique(np.concatenate([np.geomspace(q.min(), q.max(), points), [sim.q_median]]))
     # NaN where none; every q_ref from the median's fixed point (a mapped estimate, not the law unmapped)
     fixed = scaling.mapped_operating_point(ms.model, ms.evaluator, grid, strict=False,
-                                           start=sim.s_median * sim.q_median / grid)
+                                           start=sim.s_median * sim.q_median / grid,
+                                           law_parameters=sim.law_parameters)
     p, n_valid = [], []
     choices = {}
     for choice, s in (("median", np.full(ms.nominal.size, sim.s_median)),

@@ -804,10 +804,13 @@ def _run(data, columns, plan: StudyPlan, evaluators: dict, executor: Executor, s
     None for a matrix model)."""
     options = plan.options
     models = plan.loaded()
-    path, procedure, apps, sims = _load_data(data, columns, options, models, evaluators, stages)
-    scales = {n: sim.entry for n, sim in sims.items()}
+    path, procedure, apps = _load_data(data, columns, options, stages)
     laws = {n: prepared_law(plan.workspace, m) for n, m in models.items()}
     by_model = _identify(apps, laws, options, executor, stages)
+    with stages.stage("operating point"):      # with the identified laws: in the data's own units
+        sims = {n: _scaling(apps, m, evaluators[n], options.operating_point, by_model[n])
+                for n, m in models.items() if _needs_scaling(law_of(m))}
+    scales = {n: sim.entry for n, sim in sims.items()}
     design = longrun.design_features([a.normal_force for a in apps], [a.velocity for a in apps],
                                      [a.time for a in apps])
     apps = _without_samples(apps)
@@ -881,13 +884,11 @@ def _trim_heap() -> None:
         pass
 
 
-def _load_data(data, columns, options: StudyOptions, models: dict, evaluators: dict, stages: Stages):
-    """Open the procedure, stream its applications and compute each model's similarity."""
+def _load_data(data, columns, options: StudyOptions, stages: Stages):
+    """Open the procedure and stream its applications."""
     from ..data import Procedure, default_procedure, open_procedure
 
     with stages.stage("data"):
-        # the laws first: on a cold cache the models derive while the built-in procedure is made
-        scaled = [n for n, m in models.items() if _needs_scaling(law_of(m))]
         if isinstance(data, Procedure):          # opened already (a reading profile, several files)
             path, procedure = Path(data.path), data
         else:
@@ -895,8 +896,7 @@ def _load_data(data, columns, options: StudyOptions, models: dict, evaluators: d
             procedure = open_procedure(path, columns, options.read_options)
         procedure.require_usable()
         apps = list(procedure.applications())
-        sims = {n: _scaling(apps, models[n], evaluators[n], options.operating_point) for n in scaled}
-    return path, procedure, apps, sims
+    return path, procedure, apps
 
 
 def _needs_scaling(law) -> bool:
@@ -1040,13 +1040,13 @@ def _summary(summaries, path, synthetic, procedure, apps, scales, models, option
     }
 
 
-def _scaling(apps, model, evaluator, choice: str = "median"):
+def _scaling(apps, model, evaluator, choice: str = "median", records=None):
     """Tribometer -> model scale factors of the law's matched quantity under the operating-point
-    ``choice`` (the law's ``[similarity]``, the mechanics' ``[operating_point]``;
-    :func:`.operating.similarity`)."""
+    ``choice`` (the law's ``[similarity]``, the mechanics' ``[operating_point]``, the fitted
+    ``records``' law; :func:`.operating.similarity`)."""
     from .operating import similarity
 
-    return similarity(apps, model, evaluator, choice)
+    return similarity(apps, model, evaluator, choice, records)
 
 
 def _example(apps, studies: dict[str, ModelStudy], opts: StudyOptions) -> dict:
