@@ -221,7 +221,7 @@ def _echo_results(summary: dict, out_dir, seconds: float) -> None:
         for line in _pooling_warnings(r.get("pooling") or {}):
             click.echo(f"{name}: {line}")
         given_data = r.get("pooling", {}).get("p_stable")
-        if given_data and given_data.get("expected") is not None and "lo" in given_data:
+        if given_data and given_data.get("expected") is not None and "lo" in given_data and p.get("determined", True):
             click.echo(f"{name}: P(stable | data) = {given_data['expected']:.4f}, "
                        f"{100 * given_data['level']:.0f} % {given_data['lo']:.4f}..{given_data['hi']:.4f} "
                        "(each application's identification uncertainty as a probability of stability; "

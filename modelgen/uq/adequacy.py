@@ -18,6 +18,12 @@ give no reason: the data do not determine the law, which says nothing against it
 * the law explains little: the median explained variance of an output is below
   ``MIN_R2`` (laws with states or inputs).
 
+Apart from the verdict, P(stable) is *not determined* either when the applications it rests
+on are fewer than ``MIN_USABLE_SHARE`` of the procedure's, whatever the reason the others
+were left out (the reader's: too short, gaps; a worker's): a share of stable applications
+over 1 of 30 is not the procedure's. The verdict stays the law's (applications the reader
+failed say nothing about the law); the sentence says why P(stable) is not determined.
+
 A procedure whose rejected applications are *all* non-identifiable, with no residual reason
 against the law, gets the verdict ``not identified``, not ``not adequate``: the data do not
 determine the law in most applications (a constant-input drag cannot separate ``epsilon``
@@ -135,6 +141,18 @@ def _sentence(label: str, reasons: list, determined: bool, n_usable: int, n_fitt
     return sentence
 
 
+def _coverage_sentence(label: str, n_entering: int, n_all: int, before: list[str]) -> str:
+    """Why P(stable) is not determined when its applications are a minority of the procedure's
+    (``before``: the reasons of the applications that failed before the law was fitted)."""
+    from ..data.reasons import SHOWN_KINDS, reason_counts
+
+    kinds = ", ".join(f"{kind} ×{n}" for kind, n in reason_counts(before)[:SHOWN_KINDS])
+    why = (f"{len(before)} of {n_all} failed before the {label} law could be fitted ({kinds}; each "
+           "application's reason in applications.csv)" if before else "the others were not usable")
+    return (f"Its P(stable) is not determined: {n_entering} of the procedure's {n_all} applications "
+            f"{'enters' if n_entering == 1 else 'enter'} it and {why}; a minority cannot stand for the procedure.")
+
+
 def verdict(records, usable: np.ndarray, label: str, dynamic: bool) -> dict:
     """The adequacy entry of one model (summary.json ``results.MODEL.adequacy``).
 
@@ -144,7 +162,8 @@ def verdict(records, usable: np.ndarray, label: str, dynamic: bool) -> dict:
     population (:mod:`.pooled`) counts as rejected here: its own fit is outside the law's
     region, so it is no evidence that the law describes the data.
     """
-    usable = np.asarray(usable, dtype=bool) & np.array([r.status != "inadmissible" for r in records], dtype=bool)
+    entering = np.asarray(usable, dtype=bool)
+    usable = entering & np.array([r.status != "inadmissible" for r in records], dtype=bool)
     n_fitted, n_usable, rejected = _fitted_and_rejected(records, usable)
     share = n_usable / n_fitted if n_fitted else float("nan")
     with_stats, medians = _residual_medians(records)
@@ -155,11 +174,18 @@ def verdict(records, usable: np.ndarray, label: str, dynamic: bool) -> dict:
     n_tested = sum(1 for r, u in zip(records, usable) if u and any(
         k.startswith(PREFIX + "r2_") and v is not None and np.isfinite(v) for k, v in r.adequacy.items()))
     n_tested = n_tested if dynamic else 0
-    determined = bool(n_fitted) and share >= MIN_USABLE_SHARE
+    n_entering, n_all = int(np.count_nonzero(entering)), len(records)
+    covers = bool(n_all) and n_entering >= MIN_USABLE_SHARE * n_all
+    determined = bool(n_fitted) and share >= MIN_USABLE_SHARE and covers
+    sentence = _sentence(label, reasons, determined or not covers, n_usable, n_fitted, unidentified, n_tested)
+    if not covers:
+        before = [r.reason for r in records if not (r.strategy or r.status != "failed")]
+        sentence = " ".join(filter(None, [sentence, _coverage_sentence(label, n_entering, n_all, before)]))
     return {"verdict": "adequate" if not reasons else "not identified" if unidentified else "not adequate",
             "reasons": reasons,
-            "sentence": _sentence(label, reasons, determined, n_usable, n_fitted, unidentified, n_tested),
-            "p_stable_determined": determined, "n_fitted": n_fitted, "n_usable": n_usable,
+            "sentence": sentence,
+            "p_stable_determined": determined, "n_procedure": n_all, "n_entering": n_entering,
+            "n_fitted": n_fitted, "n_usable": n_usable,
             "usable_share": share, "rejected": rejected, "n_with_statistics": len(with_stats),
             "median": medians, "residuals_tested": bool(dynamic),
             "thresholds": {"min_usable_share": MIN_USABLE_SHARE, "max_structured": MAX_STRUCTURED,
