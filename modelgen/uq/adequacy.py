@@ -141,6 +141,17 @@ def _sentence(label: str, reasons: list, determined: bool, n_usable: int, n_fitt
     return sentence
 
 
+def _coverage(records, entering: np.ndarray, label: str) -> tuple[bool, int, str]:
+    """Whether the applications P(stable) rests on (``entering``) are at least
+    ``MIN_USABLE_SHARE`` of the procedure's: ``(covers, their number, the sentence why not
+    or "")``."""
+    n_entering, n_all = int(np.count_nonzero(entering)), len(records)
+    if n_all and n_entering >= MIN_USABLE_SHARE * n_all:
+        return True, n_entering, ""
+    before = [r.reason for r in records if not (r.strategy or r.status != "failed")]
+    return False, n_entering, _coverage_sentence(label, n_entering, n_all, before)
+
+
 def _coverage_sentence(label: str, n_entering: int, n_all: int, before: list[str]) -> str:
     """Why P(stable) is not determined when its applications are a minority of the procedure's
     (``before``: the reasons of the applications that failed before the law was fitted)."""
@@ -174,17 +185,13 @@ def verdict(records, usable: np.ndarray, label: str, dynamic: bool) -> dict:
     n_tested = sum(1 for r, u in zip(records, usable) if u and any(
         k.startswith(PREFIX + "r2_") and v is not None and np.isfinite(v) for k, v in r.adequacy.items()))
     n_tested = n_tested if dynamic else 0
-    n_entering, n_all = int(np.count_nonzero(entering)), len(records)
-    covers = bool(n_all) and n_entering >= MIN_USABLE_SHARE * n_all
+    covers, n_entering, why_not = _coverage(records, entering, label)
     determined = bool(n_fitted) and share >= MIN_USABLE_SHARE and covers
     sentence = _sentence(label, reasons, determined or not covers, n_usable, n_fitted, unidentified, n_tested)
-    if not covers:
-        before = [r.reason for r in records if not (r.strategy or r.status != "failed")]
-        sentence = " ".join(filter(None, [sentence, _coverage_sentence(label, n_entering, n_all, before)]))
     return {"verdict": "adequate" if not reasons else "not identified" if unidentified else "not adequate",
             "reasons": reasons,
-            "sentence": sentence,
-            "p_stable_determined": determined, "n_procedure": n_all, "n_entering": n_entering,
+            "sentence": " ".join(filter(None, [sentence, why_not])),
+            "p_stable_determined": determined, "n_procedure": len(records), "n_entering": n_entering,
             "n_fitted": n_fitted, "n_usable": n_usable,
             "usable_share": share, "rejected": rejected, "n_with_statistics": len(with_stats),
             "median": medians, "residuals_tested": bool(dynamic),
