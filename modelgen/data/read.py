@@ -1310,8 +1310,11 @@ class Procedure:
         (:class:`~modelgen.errors.DataFileError`, exit 2) when no application is ok."""
         if not self.n_ok:
             from .reasons import no_usable
+            from .validate import TIME_UNIT_NOTE_STARTS
 
-            raise no_usable(len(self.index), [a.reason for a in self.index], source=str(self.path))
+            notes = [n for n in self.preparation()["notes"] if n.startswith(TIME_UNIT_NOTE_STARTS)]
+            raise no_usable(len(self.index), [a.reason for a in self.index], source=str(self.path),
+                            suffix=f"; {notes[0]}" if notes else "")
 
     def applications(self, analysed: bool = True) -> Iterator[Application]:
         """Yield each application in id order, failed ones included (with their reason).
