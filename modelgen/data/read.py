@@ -42,7 +42,8 @@ UNITS = {"time": "s", "application": "-", "mu": "-", "temperature": "°C",
          "normal_force": "N", "velocity": "m/s"}
 SIGNALS = ("time", "mu", "temperature", "normal_force", "velocity")
 PARQUET_SUFFIXES = (".parquet", ".pq")
-CSV_SUFFIXES = (".csv",)
+#: delimited text: rig software writes .txt, .tsv or .dat as often as .csv (the separator is sniffed)
+CSV_SUFFIXES = (".csv", ".txt", ".tsv", ".dat")
 BATCH_ROWS = 1 << 16
 CSV_BLOCK_BYTES = 1 << 22
 #: floating-point application ids must be below this to be exact integers
@@ -192,8 +193,8 @@ def _file_format(path: Path) -> str:
     if path.is_dir():
         raise DataFileError("is a directory, not a measurement file (a folder of rig exports is read through a "
                             "reading profile: --profile NAME|FILE; docs/data.md)", source=str(path))
-    raise DataFileError(f"unknown file type {path.suffix or '(no suffix)'!r} "
-                        f"(expected .parquet, .pq or .csv)", source=str(path))
+    raise DataFileError(f"unknown file type {path.suffix or '(no suffix)'!r} (expected .parquet or .pq, "
+                        f"or delimited text: {', '.join(CSV_SUFFIXES)})", source=str(path))
 
 
 def _brief(exc: BaseException, limit: int = 160) -> str:
