@@ -390,3 +390,138 @@ def test_stationary_pool_matches_independent_numpy_and_the_truth():
 def test_stationary_pool_without_slow_error_is_zero():
     stats = [slow_misfit.statistics(f) for f in _stationary_procedure(6, n_apps=12, v=0.0)]
     np.testing.assert_array_equal(slow_misfit.pool(stats, spectrum="stationary")["coefficient"], 0.0)
+
+
+# --------------------------------------------------------------------------- outputs that share unknowns
+# (docs/identification.md, *Outputs that share unknowns*: slow_misfit._joint_variances)
+
+
+@dataclass
+class _Grid:
+    time: np.ndarray
+
+
+class _TwoOutputFit(_Fit):
+    """An output-error fit's layout with two outputs (rows sample-major, ``t·2 + o``)."""
+
+    def __init__(self, J, r, names, T):
+        super().__init__(J, r, names)
+        self.W_ = np.ones((2, T))
+        self.grid_ = _Grid(np.linspace(0.0, 1.0, T))
+        self.law = _Law(tuple(names), {"first": None, "second": None})
+
+
+def _shared_procedure(seed, n_apps=30, T=300, v=1.0, sigma=(1.0, 0.1)):
+    """Two outputs sharing an unknown ``a`` of a slow shape (a sine of 1.3 cycles in both); the
+    first has a peak, the second a level ``b`` and a rise. A stationary slow error of variance
+    ``v`` (coefficients ``N(0, v S)``) in the first output only, white noise ``sigma`` per
+    output: the first output's slow error moves ``a``, and the second output's residual shows
+    it (its degree-1 component's square some 70× its noise's variance), though the second output
+    has no slow error. The fits (their covariances the noise's, ``(JᵀΣ⁻¹J)⁻¹``), their
+    estimates (truth 0) and the slow basis (2T, 2Q)."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 1.0, T)
+    Q = slow_misfit.DEGREE
+    P = _legendre(T, Q)
+    S = slow_misfit.stationary_shape(Q)
+    L = np.linalg.cholesky(S + 1e-12 * np.eye(Q))
+    B = np.zeros((2 * T, 2 * Q))
+    B[0::2, :Q], B[1::2, Q:] = P, P
+    weights = np.tile(1.0 / np.asarray(sigma) ** 2, T)
+    fits, estimates = [], []
+    for _ in range(n_apps):
+        J = np.zeros((2 * T, 4))
+        J[0::2, 0] = J[1::2, 0] = np.sin(2.0 * np.pi * 1.3 * t)
+        J[0::2, 1] = np.exp(-((t - rng.uniform(0.3, 0.7)) / 0.05) ** 2)
+        J[1::2, 2] = 1.0
+        J[1::2, 3] = 1.0 - np.exp(-t / 0.3)
+        y = np.zeros(2 * T)
+        y[0::2] = P @ (np.sqrt(v) * L @ rng.standard_normal(Q)) + sigma[0] * rng.standard_normal(T)
+        y[1::2] = sigma[1] * rng.standard_normal(T)
+        beta = np.linalg.lstsq(J, y, rcond=None)[0]
+        fits.append(_TwoOutputFit(J, y - J @ beta, ("a", "peak", "b", "rise"), T))
+        fits[-1].covariance_ = np.linalg.inv(J.T @ (weights[:, None] * J))
+        estimates.append(beta)
+    return fits, np.array(estimates), B
+
+
+def _noise_level(r):
+    """The noise's low-frequency level from a residual series (docs: the MAD of the first
+    differences with their AR(1) correction; the lag-1 correlation uncentred)."""
+    d = np.diff(r)
+    var_d = (1.4826 * np.median(np.abs(d - np.median(d)))) ** 2
+    corr = d[:-1] @ d[1:] / np.sqrt((d[:-1] @ d[:-1]) * (d[1:] @ d[1:]))
+    rho = np.clip(1.0 + 2.0 * corr, -0.5, 0.9)
+    return var_d / (2 * (1 - rho)) * (1 + rho) / (1 - rho)
+
+
+def _independent_joint(fits, B, significance=slow_misfit.SIGNIFICANCE):
+    """The joint estimate by the documented formulas, in plain numpy: per application ``u =
+    Bᵀr``, ``G = Bᵀ(I − Π)B``, ``K_o`` the rows of output o of ``(I − Π)B``, ``C = Σ σ_o² K_o``;
+    ``E[u uᵀ] = Σ_o v_o G[:, o] S G[o, :] + C`` fitted over every entry, each block (o, o')
+    weighted by the inverse mean of ``Σ_a C_ii C_jj + C_ij²`` over it; an output within
+    ``significance`` null standard errors (``2 Σ_a tr(M C M C)``) dropped and the rest refitted."""
+    Q = slow_misfit.DEGREE
+    S = slow_misfit.stationary_shape(Q)
+    n = 2 * Q
+    Y, X, Cs = np.zeros((n, n)), np.zeros((2, n, n)), []
+    for f in fits:
+        J, r = f.solution_.J, f.solution_.r
+        PB = B - J @ np.linalg.solve(J.T @ J, J.T @ B)
+        G = B.T @ PB
+        C = sum(_noise_level(r[o::2]) * PB[o::2].T @ PB[o::2] for o in range(2))
+        u = B.T @ r
+        Y += np.outer(u, u) - C
+        for o in range(2):
+            X[o] += G[:, o * Q:(o + 1) * Q] @ S @ G[o * Q:(o + 1) * Q, :]
+        Cs.append(C)
+    null = sum(np.outer(np.diag(C), np.diag(C)) + C ** 2 for C in Cs)
+    W = np.block([[np.full((Q, Q), 1.0 / null[a * Q:(a + 1) * Q, b * Q:(b + 1) * Q].mean()) for b in range(2)]
+                  for a in range(2)])
+    active = [0, 1]
+    while True:
+        A = np.array([[np.sum(W * X[i] * X[j]) for j in active] for i in active])
+        rhs = np.array([np.sum(W * X[i] * Y) for i in active])
+        v = np.linalg.solve(A, rhs)
+        Ainv = np.linalg.inv(A)
+        se = []
+        for i in range(len(active)):
+            M = W * sum(Ainv[i, j] * X[o] for j, o in enumerate(active))
+            se.append(np.sqrt(sum(2 * np.trace(M @ C @ M @ C) for C in Cs)))
+        keep = [o for o, vi, si in zip(active, v, se) if vi > significance * si]
+        if keep == active:
+            out = np.zeros(2)
+            out[active] = v
+            return out, S
+        active = keep
+        if not active:
+            return np.zeros(2), S
+
+
+def test_shared_unknowns_pool_the_outputs_together():
+    """The first output's slow error, seen in the second's residual through the unknown they
+    share, is the first's: the joint estimate gives the second output 0 and matches the
+    documented formulas, and the widened standard errors match the estimates' scatter; per
+    output (the pooling before) the second output gets a variance of its own and its level's
+    and rise's variances are 2.5× and 3.4× their scatter."""
+    fits, estimates, B = _shared_procedure(5)
+    stats = [slow_misfit.statistics(f) for f in fits]
+    pooled = slow_misfit.pool(stats)
+    v_ind, S = _independent_joint(fits, B)
+    assert v_ind[0] > 0.3 and v_ind[1] == 0.0
+    np.testing.assert_allclose(pooled["first"], v_ind[0] * S, rtol=1e-6)
+    assert not np.any(pooled["second"])
+    alone = {name: slow_misfit.pool([{**s, "outputs": [name], "u": s["u"][o:o + 1], "G": s["G"][o:o + 1],
+                                      "noise": s["noise"][o:o + 1], "D": s["D"][o:o + 1],
+                                      "norm": s["norm"][o:o + 1]} for s in stats])[name]
+             for o, name in enumerate(("first", "second"))}
+    assert alone["second"][0, 0] > 0.01 * alone["first"][0, 0]
+    params = ["a", "peak", "b", "rise"]
+    joint = np.array([np.diag(f.covariance_ + slow_misfit.added_covariance(s, pooled, params))
+                      for f, s in zip(fits, stats)])
+    before = np.array([np.diag(f.covariance_ + slow_misfit.added_covariance(s, alone, params))
+                       for f, s in zip(fits, stats)])
+    scatter = np.mean(estimates ** 2, axis=0)            # the truth is 0
+    np.testing.assert_allclose(np.mean(joint, axis=0), scatter, rtol=0.3)
+    for j in (2, 3):                                     # the second output's level and rise
+        assert np.mean(before[:, j]) > 2.0 * scatter[j]

@@ -340,18 +340,21 @@ def _normalised_inverse(s: np.ndarray, Vt: np.ndarray, good: np.ndarray) -> np.n
     return (V.T / s[good] ** 2) @ V
 
 
-def sensitivity(J: np.ndarray, B: np.ndarray, rcond: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
+def sensitivity(J: np.ndarray, B: np.ndarray, rcond: float = 1e-9, kept: bool = False) -> tuple:
     """``D = H⁺ JᵀB`` (k, q), the first-order move of the least-squares unknowns under an error
     ``B c`` (m, q) in the residual rows, with the pseudo-inverse of :func:`sandwich`, so that
     ``D V Dᵀ`` is exactly ``sandwich(J, r, meat=JᵀB V BᵀJ)`` for any ``V`` (q, q); and
     ``G = Bᵀ(I − Π)B`` (q, q), Π the projector on J's well-conditioned column space: the part of
-    the error the unknowns have not absorbed, which the residual keeps."""
+    the error the unknowns have not absorbed, which the residual keeps. ``kept``: also
+    ``(I − Π)B`` (m, q), that part row by row (``(D, G, (I − Π)B)``)."""
     J = np.asarray(J, dtype=np.float64)
     B = np.asarray(B, dtype=np.float64)
     norms, Jn, U, s, Vt, good = _decomposed(J, rcond)
     Hinv = _normalised_inverse(s, Vt, good)
     D = (Hinv @ (Jn.T @ B)) / norms[:, None]
     UB = U[:, good].T @ B
+    if kept:
+        return D, B.T @ B - UB.T @ UB, B - U[:, good] @ UB
     return D, B.T @ B - UB.T @ UB
 
 

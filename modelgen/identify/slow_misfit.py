@@ -23,8 +23,11 @@ basis, ``u = Bᵀr``, have
 Jacobian's column space: the part of the error the unknowns absorbed is missing from the
 residual; σ² the noise's level at low frequency, from the residual's first differences).
 Summed over the procedure's ``ok`` applications this is linear in ``v``: a least squares
-over the Q² entries (:func:`pool`). Each application's unknowns then move by ``D c``,
-``D = H⁺JᵀB``, and their covariance gains ``v D S Dᵀ`` — the sandwich of
+over the Q² entries (:func:`pool`). A law with several outputs pools them together
+(:func:`_joint_variances`): one output's slow error moves the unknowns the outputs share and
+so leaves a trace in the others' residuals (the Ostermeyer coefficient's patch cycles in the
+temperature's, through γ T_p), which per output would be counted again as theirs. Each
+application's unknowns then move by ``D c``, ``D = H⁺JᵀB``, and their covariance gains ``v D S Dᵀ`` — the sandwich of
 :func:`.covariance.sandwich` with the known meat ``v JᵀB S BᵀJ`` (:func:`.covariance.sensitivity`
 gives ``D`` with its pseudo-inverse). A test: the estimate is kept where it exceeds
 :data:`SIGNIFICANCE` standard errors of itself under noise alone, else 0 (``white``: a
@@ -122,8 +125,10 @@ def statistics(est, degree: int = DEGREE) -> dict | None:
     components on the slow basis ``u`` (p, Q), ``G`` (p, Q, Q), the basis' squared norms
     ``norm`` (p, Q) (``diag BᵀB``), the noise's low-frequency
     level ``noise`` (p,) and the parameters' sensitivity ``D`` (p, k, Q) in the parameters'
-    units (``params``: their names, the fit's free parameters). None without a residual
-    layout or a covariance."""
+    units (``params``: their names, the fit's free parameters); with more than one output
+    also the full ``cross`` (pQ, pQ) ``G`` and ``parts`` (p, pQ, pQ), output o's noise in
+    every component, ``((I − Π)B)_oᵀ((I − Π)B)_o`` over output o's rows
+    (:func:`_joint_variances`). None without a residual layout or a covariance."""
     layout = _layout(est)
     if layout is None or est.covariance_ is None or getattr(est, "transform_", None) is None:
         return None
@@ -138,7 +143,7 @@ def statistics(est, degree: int = DEGREE) -> dict | None:
     B = np.zeros((r.size, p * degree))
     for o in range(p):
         B[o::p, o * degree:(o + 1) * degree] = W[o][:, None] * P
-    D, G = sensitivity(J, B, est.options.rcond)
+    D, G, kept = sensitivity(J, B, est.options.rcond, kept=True)
     names = list(est.transform_.names)
     k = len(names)
     factor = est.transform_.jacobian_factor(sol.theta[:k])
@@ -150,9 +155,15 @@ def statistics(est, degree: int = DEGREE) -> dict | None:
         noise[o] = _low_frequency_level(r[o::p][seen])
     blocks = [slice(o * degree, (o + 1) * degree) for o in range(p)]
     norm = np.einsum("mq,mq->q", B, B)
-    return {"outputs": outputs, "params": names, "degree": degree,
-            "u": np.stack([u[b] for b in blocks]), "G": np.stack([G[b, b] for b in blocks]),
-            "noise": noise, "D": np.stack([D[:, b] for b in blocks]), "norm": np.stack([norm[b] for b in blocks])}
+    out = {"outputs": outputs, "params": names, "degree": degree,
+           "u": np.stack([u[b] for b in blocks]), "G": np.stack([G[b, b] for b in blocks]),
+           "noise": noise, "D": np.stack([D[:, b] for b in blocks]), "norm": np.stack([norm[b] for b in blocks])}
+    if p > 1:
+        # what one output's slow error leaves in the other outputs' residual (the unknowns they
+        # share move with it), and each output's noise in every output's components
+        out["cross"] = G
+        out["parts"] = np.stack([kept[o::p].T @ kept[o::p] for o in range(p)])
+    return out
 
 
 def pool(stats: list, significance: float = SIGNIFICANCE, ramp: bool = False, spectrum: str = SPECTRUM) -> dict:
@@ -166,7 +177,9 @@ def pool(stats: list, significance: float = SIGNIFICANCE, ramp: bool = False, sp
 
     kept where it exceeds ``significance`` times its standard error under noise alone (``u``
     Gaussian of covariance ``σ² G``: ``cov(u_i u_j, u_k u_l) = C_ik C_jl + C_il C_jk``), else
-    0; ``white``: reduced by as many and floored at 0 (the fits' before).
+    0; ``white``: reduced by as many and floored at 0 (the fits' before). ``stationary``
+    with several outputs (each fit's statistics carrying their cross terms): the outputs
+    together, :func:`_joint_variances`.
 
     ``ramp`` (a candidate, not used by the fits: docs/identification.md, *The ramp's own
     variance*): the ramp (degree 1) gets its own variance (:func:`ramp_variance`), ``v`` is
@@ -176,6 +189,8 @@ def pool(stats: list, significance: float = SIGNIFICANCE, ramp: bool = False, sp
     stats = [s for s in stats if s is not None]
     if not stats:
         return {}
+    if not ramp and spectrum == "stationary" and _joint(stats):
+        return _joint_variances(stats, significance)
     out = {}
     for o, name in enumerate(stats[0]["outputs"]):
         mine = [s for s in stats if len(s["outputs"]) > o and s["outputs"][o] == name]
@@ -205,6 +220,84 @@ def _output_variance(u, G, noise, significance: float, ramp: bool, spectrum: str
     if v is None and tau is None:
         return None
     return np.concatenate([[tau or 0.0], np.full(Q - 1, v or 0.0)])
+
+
+def _joint(stats: list) -> bool:
+    """Whether the outputs of a procedure's fits are pooled together (:func:`_joint_variances`):
+    more than one output, the same in every fit, each with its cross terms."""
+    outputs = stats[0]["outputs"]
+    return len(outputs) > 1 and all("cross" in s and s["outputs"] == outputs for s in stats)
+
+
+def _joint_variances(stats: list, significance: float) -> dict:
+    """The stationary model's variances of a law with several outputs, together: output o's
+    slow error ``B_o c_o`` moves the unknowns the outputs share, so it leaves a trace in every
+    output's residual, ``u = Σ_o G_{·o} c_o + noise`` (``G_{·o}``: the columns of the full
+    ``G = Bᵀ(I − Π)B`` of output o's degrees), and
+
+        E[u uᵀ] = Σ_o v_o G_{·o} S G_{o·} + Σ_o σ_o² K_o,   K_o = ((I − Π)B)_oᵀ ((I − Π)B)_o
+
+    (``((I − Π)B)_o`` the rows of output o: its noise in every output's components). Estimated
+    over the applications by least squares over every entry of the (pQ, pQ) moments, each
+    block of outputs (o, o') weighted by the inverse of its entries' mean variance under noise
+    alone (outputs in different units count by what they tell, not by their size); an output
+    whose estimate is within ``significance`` null standard errors of 0 gets 0 and the others
+    are estimated again without it. Per output separately (:func:`_block_variance`), a slow
+    error of one output that moves the unknowns is counted again as the other's: the
+    Ostermeyer coefficient's patch cycles, seen in the temperature's residual through γ T_p,
+    made ε and T0 conservative (docs/identification.md, *Outputs that share unknowns*)."""
+    outputs = stats[0]["outputs"]
+    p, Q = len(outputs), stats[0]["u"].shape[1]
+    shape = stationary_shape(Q)
+    blocks = [slice(o * Q, (o + 1) * Q) for o in range(p)]
+    y = np.zeros((p * Q, p * Q))
+    x = np.zeros((p, p * Q, p * Q))
+    noise_cov = []
+    for s in stats:
+        u = s["u"].reshape(-1)
+        C = np.einsum("o,oij->ij", s["noise"], s["parts"])
+        y += np.outer(u, u) - C
+        for o, b in enumerate(blocks):
+            x[o] += s["cross"][:, b] @ shape @ s["cross"][b, :]
+        noise_cov.append(C)
+    weight = _block_weights(noise_cov, blocks)
+    v = np.zeros(p)
+    active = list(range(p))
+    while active:
+        est, se = _weighted_moments(y, x[active], weight, noise_cov)
+        keep = est > significance * se
+        if keep.all():
+            v[active] = est
+            break
+        active = [o for o, k in zip(active, keep) if k]
+    return {name: v[o] * shape for o, name in enumerate(outputs)}
+
+
+def _block_weights(noise_cov: list, blocks: list) -> np.ndarray:
+    """Per block of outputs, the inverse of the mean variance of its moment entries under
+    noise alone (``Σ_a C_ii C_jj + C_ij²``), spread over the block's entries."""
+    null = sum(np.outer(np.diag(C), np.diag(C)) + C * C for C in noise_cov)
+    weight = np.zeros_like(null)
+    for a in blocks:
+        for b in blocks:
+            mean = float(np.mean(null[a, b]))
+            weight[a, b] = 1.0 / mean if mean > 0 else 0.0
+    return weight
+
+
+def _weighted_moments(y: np.ndarray, x: np.ndarray, weight: np.ndarray, noise_cov: list):
+    """The weighted least squares of the moments ``y`` on the models ``x`` (n, N, N), and each
+    estimate's standard error under noise alone (``v_i = ⟨M_i, y⟩``, ``var = Σ_a 2 tr(M_i C_a
+    M_i C_a)``)."""
+    root = np.sqrt(weight)
+    X = np.stack([(xi * root).ravel() for xi in x], axis=1)
+    A = np.linalg.pinv(X.T @ X)
+    est = A @ (X.T @ (y * root).ravel())
+    se = np.empty(len(x))
+    for i in range(len(x)):
+        M = np.einsum("j,jkl->kl", A[i], x) * weight
+        se[i] = np.sqrt(max(sum(2.0 * float(np.sum((M @ C) * (M @ C).T)) for C in noise_cov), 0.0))
+    return est, se
 
 
 def _block_variance(u: np.ndarray, G: np.ndarray, noise: np.ndarray, significance: float,
