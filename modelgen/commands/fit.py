@@ -168,12 +168,14 @@ def _fit(source, column_map, reading, model_obj, jobs, options, discover, discov
         chosen = make_executor(workers=usable_cpus() if jobs == 0 else jobs)
     workers = chosen.workers
     from ..runtime.progress import Stages
+    from ..uq.tasks import warm_worker
 
     # a bar on a terminal; without one, progress lines for the steps that last (the start and
     # end lines at DEBUG: a short fit's output stays its result line, which scripts parse)
     stages = Stages(quiet=quiet, announce=logging.DEBUG)
     found = None
     with chosen as executor:
+        executor.warm(warm_worker)    # the workers start (and import the fit code) while this process reads
         tasks = -(-len(procedure) // FIT_CHUNK)
         with stages.stage(f"fit {law.name}", total=tasks, unit="chunk") as advance:
             fits = fit_procedure(procedure, prepared, executor=executor, options=FitOptions(**options),

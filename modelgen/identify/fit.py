@@ -657,9 +657,10 @@ def _fit_chunks(apps, laws: dict, opts: FitOptions, finish, executor, chunk_size
     """The per-application pass of ``laws`` in chunks over ``executor`` (None: here)."""
     if executor is None:
         return fit_applications(apps, laws, opts, finish)
-    from ..runtime.executor import chunks
+    from ..runtime.executor import iter_chunks
 
-    tasks = [(laws, part, opts, finish) for part in chunks(list(apps), chunk_size)]
+    # each chunk handed over as soon as it is read: the workers fit while this process reads on
+    tasks = ((laws, part, opts, finish) for part in iter_chunks(apps, chunk_size))
     kwargs = {"progress": progress} if progress is not None else {}
     return [row for part in executor.map(_chunk, tasks, **kwargs) for row in part]
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import concurrent.futures
 import concurrent.futures.process
 import multiprocessing
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
 
 from ..errors import ExecutionError, UserError
@@ -39,6 +39,22 @@ def chunks(items: Sequence, size: int) -> list[list]:
     size = max(int(size), 1)
     items = list(items)
     return [items[i:i + size] for i in range(0, len(items), size)]
+
+
+def iter_chunks(items: Iterable, size: int, into: list | None = None) -> Iterator[list]:
+    """The chunks of :func:`chunks`, each yielded as soon as ``items`` (an iterator: the
+    applications as a file is read) has produced it; ``into``: a list each item is also
+    appended to as it comes (the caller keeps them all)."""
+    size, part = max(int(size), 1), []
+    for item in items:
+        part.append(item)
+        if into is not None:
+            into.append(item)
+        if len(part) == size:
+            yield part
+            part = []
+    if part:
+        yield part
 
 
 class Executor:
@@ -66,6 +82,15 @@ class Executor:
             if progress:
                 progress(1)
         return out
+
+    def map_soon(self, fn: Callable[[Any], Any], items: Iterable,
+                 on_error: Callable[[Any, BaseException], Any] | None = None) -> Mapped:
+        """:meth:`map` started now where the tasks run in other processes, each item handed to a
+        worker as soon as ``items`` yields it (a generator's items are sent while it produces
+        the next: the fits start while the file is read); here ``items`` is only consumed
+        now and the work done by :meth:`Mapped.result`, as :meth:`map` does it."""
+        items = list(items)
+        return Mapped(lambda progress: self.map(fn, items, progress=progress, on_error=on_error))
 
     def warm(self, fn: Callable[[], Any]) -> None:
         """Let every worker run ``fn()`` (imports, caches) before the first :meth:`map`, while
@@ -117,23 +142,31 @@ class ProcessExecutor(Executor):
             return None
 
     def map(self, fn, items, progress=None, on_error=None):
-        items = list(items)
-        try:
-            futures = [self._pool.submit(fn, item) for item in items]
-        except concurrent.futures.process.BrokenProcessPool as exc:
-            futures = [_failed_future(exc) for _ in items]
-        if progress:
-            for _ in concurrent.futures.as_completed(futures):
-                progress(1)
-        out = []
-        for item, future in zip(items, futures):
+        return self.map_soon(fn, items, on_error).result(progress)
+
+    def map_soon(self, fn, items, on_error=None):
+        kept, futures = [], []
+        for item in items:       # each submitted as it comes: a worker starts on it at once
+            kept.append(item)
             try:
-                out.append(future.result())
-            except Exception as exc:  # the task raised, or its worker process died (BrokenProcessPool)
-                if on_error is None:
-                    raise _failed(self.kind, exc) from None
-                out.append(on_error(item, exc))
-        return out
+                futures.append(self._pool.submit(fn, item))
+            except concurrent.futures.process.BrokenProcessPool as exc:
+                futures.append(_failed_future(exc))
+
+        def collect(progress):
+            if progress:
+                for _ in concurrent.futures.as_completed(futures):
+                    progress(1)
+            out = []
+            for item, future in zip(kept, futures):
+                try:
+                    out.append(future.result())
+                except Exception as exc:  # the task raised, or its worker process died (BrokenProcessPool)
+                    if on_error is None:
+                        raise _failed(self.kind, exc) from None
+                    out.append(on_error(item, exc))
+            return out
+        return Mapped(collect)
 
     def close(self):
         self._pool.shutdown(wait=True, cancel_futures=True)
@@ -179,6 +212,21 @@ class DaskExecutor(Executor):
 
     def close(self):
         self._client.close()
+
+
+class Mapped:
+    """The results of :meth:`Executor.map_soon`: :meth:`result` (called once) waits for them
+    (in input order, ``progress(1)`` after each) and returns them, as :meth:`Executor.map`
+    does; it then lets go of the items (the study's sample arrays are freed after the fits)."""
+
+    def __init__(self, collect: Callable[[Callable[[int], None] | None], list]):
+        self._collect = collect
+
+    def result(self, progress: Callable[[int], None] | None = None) -> list:
+        collect, self._collect = self._collect, None
+        if collect is None:
+            raise RuntimeError("the results of this map were taken already")
+        return collect(progress)
 
 
 def _failed_future(exc: BaseException) -> concurrent.futures.Future:
