@@ -102,6 +102,51 @@ def test_fit_warms_its_workers_and_hands_them_the_chunks_as_they_are_read(tmp_pa
     assert [r["status"] for r in rows] == ["ok"] * 3
 
 
+class _Spreading(Executor):
+    """Stands for worker processes: takes the tasks one by one, noting how far the
+    applications had been read when each was produced."""
+
+    spreads = True
+
+    def __init__(self, pulled):
+        self.pulled, self.tasks = pulled, []
+
+    def map_soon(self, fn, items, on_error=None):
+        for task in items:
+            self.tasks.append(([a for a in task[1]], len(self.pulled)))
+        return ex.Mapped(lambda progress: [])
+
+
+def test_the_study_hands_each_chunk_to_the_workers_as_the_applications_are_read(tmp_path):
+    from types import SimpleNamespace
+
+    from modelgen.data import open_procedure
+    from modelgen.runtime.progress import Stages
+    from modelgen.uq.study import StudyOptions, _load_data
+
+    procedure = open_procedure(_procedure(tmp_path / "p.parquet", n_apps=40))
+    pulled, plain = [], procedure.applications
+
+    def applications():
+        for app in plain():
+            pulled.append(app.id)
+            yield app
+
+    procedure.applications = applications
+    options = StudyOptions(models=("a", "b"))
+    laws = {"a": SimpleNamespace(shared=()), "b": SimpleNamespace(shared=())}
+    pool = _Spreading(pulled)
+    _, _, apps, _, pending = _load_data(procedure, None, options, {}, {}, Stages(quiet=True), (laws, pool))
+    size = options.chunk_size
+    assert [a.id for a in apps] == list(range(1, 41)) and pending.result() == []
+    assert [[a.id for a in t[0]] for t in pool.tasks] == chunks(list(range(1, 41)), size)
+    # each task made when its own chunk had been read, not after the whole file
+    assert [t[1] for t in pool.tasks] == [min(size * (i + 1), 40) for i in range(len(pool.tasks))]
+    # without the pair (the fits in this process, or a law of shared parameters): after the data
+    procedure.applications = plain
+    assert _load_data(procedure, None, options, {}, {}, Stages(quiet=True))[4] is None
+
+
 def test_the_results_of_a_map_are_taken_once_and_the_items_let_go():
     import gc
     import weakref

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from . import adequacy, bootstrap, cdf, fuzzy, longrun, sampling
-from ..runtime.executor import Executor, chunks
+from ..runtime.executor import Executor, chunks, iter_chunks
 from ..runtime.progress import Stages
 from ..runtime.wording import count
 from ..fe.model import FEModel, is_matrix_model
@@ -804,10 +804,15 @@ def _run(data, columns, plan: StudyPlan, evaluators: dict, executor: Executor, s
     None for a matrix model)."""
     options = plan.options
     models = plan.loaded()
-    path, procedure, apps, sims = _load_data(data, columns, options, models, evaluators, stages)
-    scales = {n: sim.entry for n, sim in sims.items()}
     laws = {n: prepared_law(plan.workspace, m) for n, m in models.items()}
-    by_model = _identify(apps, laws, options, executor, stages)
+    # where the fits run in other processes, they start on the applications as the file is read
+    # (the workers fit the first chunks while this process reads on and computes the similarity);
+    # not with a law of shared parameters, whose joint value needs every application first
+    soon = executor.spreads and not any(laws[n].shared for n in options.models)
+    path, procedure, apps, sims, pending = _load_data(data, columns, options, models, evaluators, stages,
+                                                      (laws, executor) if soon else None)
+    scales = {n: sim.entry for n, sim in sims.items()}
+    by_model = _identify(apps, laws, options, executor, stages, pending)
     design = longrun.design_features([a.normal_force for a in apps], [a.velocity for a in apps],
                                      [a.time for a in apps])
     apps = _without_samples(apps)
@@ -881,8 +886,12 @@ def _trim_heap() -> None:
         pass
 
 
-def _load_data(data, columns, options: StudyOptions, models: dict, evaluators: dict, stages: Stages):
-    """Open the procedure, stream its applications and compute each model's similarity."""
+def _load_data(data, columns, options: StudyOptions, models: dict, evaluators: dict, stages: Stages,
+               fits=None):
+    """Open the procedure, stream its applications and compute each model's similarity;
+    ``fits``: ``(laws, executor)`` to start the fits on (``Executor.map_soon``, each chunk of
+    applications as soon as it is read), or None -> ``(path, procedure, apps, sims, the fits'
+    :class:`~modelgen.runtime.executor.Mapped` or None)``."""
     from ..data import Procedure, default_procedure, open_procedure
 
     with stages.stage("data"):
@@ -894,9 +903,18 @@ def _load_data(data, columns, options: StudyOptions, models: dict, evaluators: d
             path = Path(data) if data is not None else default_procedure()
             procedure = open_procedure(path, columns, options.read_options)
         procedure.require_usable()
-        apps = list(procedure.applications())
+        apps: list = []
+        if fits is None:
+            apps.extend(procedure.applications())
+            pending = None
+        else:
+            laws = {n: fits[0][n] for n in options.models}
+            pending = fits[1].map_soon(fit_chunk, ((laws, part, tuple(options.alphas), options.fit_options)
+                                                   for part in iter_chunks(procedure.applications(),
+                                                                           options.chunk_size, into=apps)),
+                                       on_error=failed_chunk)
         sims = {n: _scaling(apps, models[n], evaluators[n], options.operating_point) for n in scaled}
-    return path, procedure, apps, sims
+    return path, procedure, apps, sims, pending
 
 
 def _needs_scaling(law) -> bool:
@@ -906,17 +924,20 @@ def _needs_scaling(law) -> bool:
 
 
 def _identify(apps, prepared: dict, options: StudyOptions, executor: Executor,
-              stages: Stages) -> dict[str, list[AppRecord]]:
+              stages: Stages, pending=None) -> dict[str, list[AppRecord]]:
     """Per-application fits and band-grid refits of every model (one driver, chunks over
     the executor) with its ``prepared`` law (name -> :func:`.tasks.prepared_law`); laws with
-    shared parameters get them from a joint fit first."""
-    laws = {n: _with_shared_values(prepared[n], apps, options) for n in options.models}
-    tasks = [(laws, part, tuple(options.alphas), options.fit_options)
-             for part in chunks(apps, options.chunk_size)]
+    shared parameters get them from a joint fit first. ``pending``: the fits started while
+    the data were read (:func:`_fits_soon`), else None (started here)."""
+    if pending is None:
+        laws = {n: _with_shared_values(prepared[n], apps, options) for n in options.models}
+        tasks = [(laws, part, tuple(options.alphas), options.fit_options)
+                 for part in chunks(apps, options.chunk_size)]
+        pending = executor.map_soon(fit_chunk, tasks, on_error=failed_chunk)
     if executor.spreads:          # this process waits for the fits: the statistics' scipy.special meanwhile
         longrun.import_special_soon()
-    with stages.stage("identification", total=len(tasks)) as advance:
-        parts = executor.map(fit_chunk, tasks, progress=advance, on_error=failed_chunk)
+    with stages.stage("identification", total=-(-len(apps) // max(int(options.chunk_size), 1))) as advance:
+        parts = pending.result(progress=advance)
     by_model: dict[str, list[AppRecord]] = {n: [] for n in options.models}
     for part in parts:
         for rec in part:
