@@ -161,3 +161,25 @@ def test_the_results_of_a_map_are_taken_once_and_the_items_let_go():
     assert pending.result() == [1]
     gc.collect()
     assert ref() is None
+
+
+def test_run_starts_its_local_workers_before_loading_the_models_and_closes_them_on_an_error(
+        tmp_path, monkeypatch):
+    from modelgen.errors import UserError
+    from modelgen.uq import plan as plan_module
+
+    log = []
+
+    class Closing(_Recording):
+        def close(self):
+            log.append(("close",))
+
+    def plan_study(options, workspace):
+        log.append(("plan",))
+        raise UserError("stopped after the plan")
+
+    monkeypatch.setattr(ex, "make_executor", lambda workers=None, **kw: Closing(log))
+    monkeypatch.setattr(plan_module, "plan_study", plan_study)
+    assert main(["run", "--out", str(tmp_path / "out"), "--workers", "2", "-q"]) == 2
+    assert log == [("warm", "warm_worker"), ("plan",), ("close",)]
+    assert not (tmp_path / "out").exists()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import time
 
 import click
@@ -100,10 +101,9 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
     from ..data import parse_column_mapping
     from ..report.equations import model_equations
     from ..data.synth import prefetch_default_procedure
-    from ..uq.tasks import warm_worker
     from ..report.pool import FigurePool
     from ..report.write import prefetch_figures, summary_json, write_outputs
-    from ..runtime.executor import auto_executor, make_executor
+    from ..runtime.executor import make_executor
     from ..runtime.progress import Stages
     from ..uq.plan import plan_study
     from ..uq.study import StudyOptions, run_plan
@@ -138,46 +138,64 @@ def command(data, profile, columns, models, out_dir, seed, workers, scheduler, s
                            block_length=block_length, operating_point=operating_point, extremes_check=extremes_check,
                            identification_draws=identification_draws, sweeps=sweeps, fe=fe,
                            brake_frequency=brake_frequency)
-    # the study's models loaded into its workspace and the options checked against them, once
-    plan = plan_study(options, Workspace(names, backend))
-    if fit_strategy != "auto":   # a strategy a law cannot meet: one line before any work
-        from ..identify.fit import FitOptions, choose_strategy
-        from ..uq.tasks import prepared_law
+    # local fit workers start first (their imports, while this process loads the models, checks the
+    # output folder and reads the data); a scheduler is connected to once the arguments are checked
+    local = _local_workers(workers, address, data)
+    with local or contextlib.nullcontext():
+        # the study's models loaded into its workspace and the options checked against them, once
+        plan = plan_study(options, Workspace(names, backend))
+        if fit_strategy != "auto":   # a strategy a law cannot meet: one line before any work
+            from ..identify.fit import FitOptions, choose_strategy
+            from ..uq.tasks import prepared_law
 
-        for model in plan.loaded().values():
-            choose_strategy(prepared_law(plan.workspace, model), FitOptions(strategy=fit_strategy))
-    stages = Stages(quiet=quiet)
-    inputs = [("--data", d) for d in given_data] + [("--models", given) for given in plan.workspace.sources]
-    # local fit workers start now (imports; the built-in procedure if the cache lacks it) while this
-    # process reads the data, the figure workers once the fits are done (the statistics that follow
-    # run in this process); with the fits in this process or on a cluster, the built-in procedure
-    # (when the cache lacks it) is made in a process of its own meanwhile, and the figure workers
-    # start once the data are read (until then a cold cache's compilers, derivations and that
-    # process need both cores), one after the other, and use the other core during the fits.
-    # With figures in the figure cache they start only for the first figure that is not there.
-    with StagedFolder(out_dir, "run", inputs=inputs) as staging, FigurePool(start=False) as figure_pool:
-        chosen = (auto_executor(_large(data)) if workers is None and address is None else
-                  make_executor(workers=workers, scheduler=address, timeout=scheduler_timeout))
-        with chosen as executor:
-            if executor.kind == "processes":
-                stages.after("identification", figure_pool.start_unless_cached)
-            else:
-                stages.after("data", figure_pool.start_unless_cached)
-            if data is None:   # the built-in procedure, when not cached: made in a worker meanwhile
-                prefetch_default_procedure(executor.submit, reading)
-            executor.warm(warm_worker)
-            prefetch_figures(stages, figure_pool)
-            result = run_plan(plan, data, column_map, executor, stages)
-        with stages.stage("report"):
-            result.summary["provenance"]["timings"] = stages.timings
-            equations = lambda: {n: model_equations(ms.model) for n, ms in result.models.items()}  # noqa: E731
-            write_outputs(result, staging.path, equations, pool=figure_pool)
-        stages.timings["total"] = stages.total()
-        stages.cpu["total"] = time.process_time()
-        result.summary["provenance"]["cpu_timings"] = stages.cpu
-        write_text(staging.path / "summary.json", summary_json(result.summary))
+            for model in plan.loaded().values():
+                choose_strategy(prepared_law(plan.workspace, model), FitOptions(strategy=fit_strategy))
+        stages = Stages(quiet=quiet)
+        inputs = [("--data", d) for d in given_data] + [("--models", given) for given in plan.workspace.sources]
+        # the built-in procedure, if the cache lacks it, is made in a local worker while this process
+        # prepares the models (with the fits in this process or on a cluster: in a process of its own);
+        # the figure workers start once the fits are done (the statistics that follow run in this
+        # process) with local fit workers, else once the data are read (until then a cold cache's
+        # compilers, derivations and that process need both cores), one after the other, and use the
+        # other core during the fits. With figures in the figure cache they start only for the first
+        # figure that is not there.
+        with StagedFolder(out_dir, "run", inputs=inputs) as staging, FigurePool(start=False) as figure_pool:
+            chosen = local or make_executor(workers=workers, scheduler=address, timeout=scheduler_timeout)
+            with chosen as executor:
+                if executor.kind == "processes":
+                    stages.after("identification", figure_pool.start_unless_cached)
+                else:
+                    stages.after("data", figure_pool.start_unless_cached)
+                if data is None:   # the built-in procedure, when not cached: made in a worker meanwhile
+                    prefetch_default_procedure(executor.submit, reading)
+                prefetch_figures(stages, figure_pool)
+                result = run_plan(plan, data, column_map, executor, stages)
+            with stages.stage("report"):
+                result.summary["provenance"]["timings"] = stages.timings
+                equations = lambda: {n: model_equations(ms.model) for n, ms in result.models.items()}  # noqa: E731
+                write_outputs(result, staging.path, equations, pool=figure_pool)
+            stages.timings["total"] = stages.total()
+            stages.cpu["total"] = time.process_time()
+            result.summary["provenance"]["cpu_timings"] = stages.cpu
+            write_text(staging.path / "summary.json", summary_json(result.summary))
     if not quiet:
         _echo_results(result.summary, out_dir, stages.timings["total"])
+
+
+def _local_workers(workers, address, data):
+    """The study's executor where it is not a scheduler's (None with ``--scheduler``): the
+    default (:func:`~modelgen.runtime.executor.auto_executor`) or ``--workers N`` local
+    processes, made before the models are loaded, with their start-up begun
+    (:func:`~modelgen.uq.tasks.warm_worker`: about 0.3 s of CPU each, importing NumPy and
+    the fit code, which they did after the models' loading and the output folder's check)."""
+    if address is not None:
+        return None
+    from ..runtime.executor import auto_executor, make_executor
+    from ..uq.tasks import warm_worker
+
+    chosen = auto_executor(_large(data)) if workers is None else make_executor(workers=workers)
+    chosen.warm(warm_worker)
+    return chosen
 
 
 def _large(data) -> bool:
