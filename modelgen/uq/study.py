@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from . import adequacy, bootstrap, cdf, fuzzy, longrun, sampling
-from ..runtime.executor import Executor, chunks
+from ..runtime.executor import Executor, chunks, iter_chunks
 from ..runtime.progress import Stages
 from ..runtime.wording import count
 from ..fe.model import FEModel, is_matrix_model
@@ -804,12 +804,14 @@ def _run(data, columns, plan: StudyPlan, evaluators: dict, executor: Executor, s
     None for a matrix model)."""
     options = plan.options
     models = plan.loaded()
-    path, procedure, apps = _load_data(data, columns, options, stages)
     laws = {n: prepared_law(plan.workspace, m) for n, m in models.items()}
-    by_model = _identify(apps, laws, options, executor, stages)
-    with stages.stage("operating point"):      # with the identified laws: in the data's own units
-        sims = {n: _scaling(apps, m, evaluators[n], options.operating_point, by_model[n])
-                for n, m in models.items() if _needs_scaling(law_of(m))}
+    # where the fits run in other processes, they start on the applications as the file is read
+    # (the workers fit the first chunks while this process reads on); not with a law of shared
+    # parameters, whose joint value needs every application first
+    soon = executor.spreads and not any(laws[n].shared for n in options.models)
+    path, procedure, apps, pending = _load_data(data, columns, options, stages, (laws, executor) if soon else None)
+    by_model = _identify(apps, laws, options, executor, stages, pending)
+    sims = _operating_points(apps, models, evaluators, by_model, options.operating_point, stages)
     scales = {n: sim.entry for n, sim in sims.items()}
     design = longrun.design_features([a.normal_force for a in apps], [a.velocity for a in apps],
                                      [a.time for a in apps])
@@ -884,8 +886,11 @@ def _trim_heap() -> None:
         pass
 
 
-def _load_data(data, columns, options: StudyOptions, stages: Stages):
-    """Open the procedure and stream its applications."""
+def _load_data(data, columns, options: StudyOptions, stages: Stages, fits=None):
+    """Open the procedure and stream its applications; ``fits``: ``(laws, executor)`` to start
+    the fits on (``Executor.map_soon``, each chunk of applications as soon as it is read), or
+    None -> ``(path, procedure, apps, the fits' :class:`~modelgen.runtime.executor.Mapped` or
+    None)``."""
     from ..data import Procedure, default_procedure, open_procedure
 
     with stages.stage("data"):
@@ -895,8 +900,25 @@ def _load_data(data, columns, options: StudyOptions, stages: Stages):
             path = Path(data) if data is not None else default_procedure()
             procedure = open_procedure(path, columns, options.read_options)
         procedure.require_usable()
-        apps = list(procedure.applications())
-    return path, procedure, apps
+        apps: list = []
+        if fits is None:
+            apps.extend(procedure.applications())
+            pending = None
+        else:
+            laws = {n: fits[0][n] for n in options.models}
+            pending = fits[1].map_soon(fit_chunk, ((laws, part, tuple(options.alphas), options.fit_options)
+                                                   for part in iter_chunks(procedure.applications(),
+                                                                           options.chunk_size, into=apps)),
+                                       on_error=failed_chunk)
+    return path, procedure, apps, pending
+
+
+def _operating_points(apps, models: dict, evaluators: dict, by_model: dict, choice: str, stages: Stages) -> dict:
+    """Each law's similarity (:func:`_scaling`) for the models whose law needs one, computed
+    with the identified laws (``by_model``: the fits' records), so in the data's own units."""
+    with stages.stage("operating point"):
+        return {n: _scaling(apps, m, evaluators[n], choice, by_model[n])
+                for n, m in models.items() if _needs_scaling(law_of(m))}
 
 
 def _needs_scaling(law) -> bool:
@@ -906,17 +928,20 @@ def _needs_scaling(law) -> bool:
 
 
 def _identify(apps, prepared: dict, options: StudyOptions, executor: Executor,
-              stages: Stages) -> dict[str, list[AppRecord]]:
+              stages: Stages, pending=None) -> dict[str, list[AppRecord]]:
     """Per-application fits and band-grid refits of every model (one driver, chunks over
     the executor) with its ``prepared`` law (name -> :func:`.tasks.prepared_law`); laws with
-    shared parameters get them from a joint fit first."""
-    laws = {n: _with_shared_values(prepared[n], apps, options) for n in options.models}
-    tasks = [(laws, part, tuple(options.alphas), options.fit_options)
-             for part in chunks(apps, options.chunk_size)]
+    shared parameters get them from a joint fit first. ``pending``: the fits started while
+    the data were read (:func:`_fits_soon`), else None (started here)."""
+    if pending is None:
+        laws = {n: _with_shared_values(prepared[n], apps, options) for n in options.models}
+        tasks = [(laws, part, tuple(options.alphas), options.fit_options)
+                 for part in chunks(apps, options.chunk_size)]
+        pending = executor.map_soon(fit_chunk, tasks, on_error=failed_chunk)
     if executor.spreads:          # this process waits for the fits: the statistics' scipy.special meanwhile
         longrun.import_special_soon()
-    with stages.stage("identification", total=len(tasks)) as advance:
-        parts = executor.map(fit_chunk, tasks, progress=advance, on_error=failed_chunk)
+    with stages.stage("identification", total=-(-len(apps) // max(int(options.chunk_size), 1))) as advance:
+        parts = pending.result(progress=advance)
     by_model: dict[str, list[AppRecord]] = {n: [] for n in options.models}
     for part in parts:
         for rec in part:
