@@ -41,7 +41,7 @@ def test_the_share_that_decides_is_over_the_whole_procedure(n_ok, n_reader, dete
         assert fit["sentence"] == ""
     else:
         assert fit["sentence"] == (
-            f"Its P(stable) is not determined: {n_ok} of the procedure's {n_ok + n_reader} applications enter it "
+            f"Its P(stable) is not determined: {n_ok} of the procedure's {n_ok + n_reader} brakings enter it "
             f"and {n_reader} of {n_ok + n_reader} failed before the Ostermeyer law could be fitted (too short "
             f"×{n_reader}; each application's reason in applications.csv); a minority cannot stand for the "
             "procedure.")
@@ -54,7 +54,26 @@ def test_the_laws_own_rejections_still_give_their_sentence():
     assert fit["sentence"].startswith("The data do not determine the Ostermeyer law: most applications are "
                                       "rejected (8 of 10: 8 non-identifiable)")
     assert fit["sentence"].count("Its P(stable) is not determined") == 1
-    assert "2 of the procedure's 30 applications enter it and 20 of 30 failed before" in fit["sentence"]
+    assert "2 of the procedure's 30 brakings enter it and 20 of 30 failed before" in fit["sentence"]
+
+
+def test_unloaded_blocks_are_not_brakings_and_do_not_count():
+    plateaus = [800.0, 1200.0, 950.0, 1.1, None, float("nan"), 0.6, 60.0, 150.0]
+    # the 90th percentile of the finite |plateaus| is 1050 N: below 105 N an application was not loaded
+    assert adequacy.brakings(plateaus).tolist() == [True, True, True, False, True, True, False, False, True]
+    assert adequacy.brakings([None, None]).tolist() == [True, True]
+    # 14 brakings fitted, 16 unloaded blocks the reader failed: determined (14 of 14 brakings)
+    records, usable = _records(14, 16)
+    braking = np.array([True] * 14 + [False] * 16)
+    fit = adequacy.verdict(records, usable, "Ostermeyer", dynamic=False, braking=braking)
+    assert fit["p_stable_determined"] and fit["n_procedure"] == 14 and fit["sentence"] == ""
+    # 4 brakings fitted, 10 failed by the reader, 16 unloaded blocks: 4 of 14 is a minority
+    records, usable = _records(4, 26)
+    braking = np.array([True] * 14 + [False] * 16)
+    fit = adequacy.verdict(records, usable, "Ostermeyer", dynamic=False, braking=braking)
+    assert not fit["p_stable_determined"]
+    assert fit["sentence"].startswith("Its P(stable) is not determined: 4 of the procedure's 14 brakings (besides "
+                                      "16 unloaded block(s)) enter it and 10 of 14 failed before")
 
 
 @pytest.mark.slow

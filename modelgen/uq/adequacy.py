@@ -19,10 +19,14 @@ give no reason: the data do not determine the law, which says nothing against it
   ``MIN_R2`` (laws with states or inputs).
 
 Apart from the verdict, P(stable) is *not determined* either when the applications it rests
-on are fewer than ``MIN_USABLE_SHARE`` of the procedure's, whatever the reason the others
-were left out (the reader's: too short, gaps; a worker's): a share of stable applications
-over 1 of 30 is not the procedure's. The verdict stays the law's (applications the reader
-failed say nothing about the law); the sentence says why P(stable) is not determined.
+on are fewer than ``MIN_USABLE_SHARE`` of the procedure's brakings, whatever the reason the
+others were left out (the reader's: too short, gaps; a worker's): a share of stable
+applications over 1 of 30 is not the procedure's. A *braking* is an application that was
+loaded: its force plateau is at least ``BRAKING_PLATEAU_SHARE`` of the procedure's typical
+loaded plateau (the 90th percentile over the applications), so a rig's unloaded blocks (a
+cooling or bedding pause logged under its own id, force at the sensor's noise) do not count.
+The verdict stays the law's (applications the reader failed say nothing about the law); the
+sentence says why P(stable) is not determined.
 
 A procedure whose rejected applications are *all* non-identifiable, with no residual reason
 against the law, gets the verdict ``not identified``, not ``not adequate``: the data do not
@@ -49,6 +53,9 @@ import numpy as np
 from ..identify.adequacy import PREFIX
 
 MIN_USABLE_SHARE = 0.5
+#: an application is a braking when its force plateau is at least this share of the 90th
+#: percentile of the applications' plateaus (an unloaded block's plateau is the sensor's noise)
+BRAKING_PLATEAU_SHARE = 0.1
 MAX_STRUCTURED = 0.6
 MIN_R2 = 0.5
 STRUCTURED_R2 = 0.9
@@ -141,18 +148,30 @@ def _sentence(label: str, reasons: list, determined: bool, n_usable: int, n_fitt
     return sentence
 
 
-def _coverage(records, entering: np.ndarray, label: str) -> tuple[bool, int, str]:
+def brakings(plateaus) -> np.ndarray:
+    """(n,) bool: which applications were loaded, from each one's force plateau (N, the
+    reader's ``force_plateau_n``; None or NaN, e.g. an application the reader failed before
+    estimating it: counted as a braking)."""
+    p = np.array([np.nan if v is None else float(v) for v in plateaus], dtype=np.float64)
+    finite = p[np.isfinite(p)]
+    if not finite.size:
+        return np.ones(p.size, dtype=bool)
+    return ~(np.abs(p) < BRAKING_PLATEAU_SHARE * np.quantile(np.abs(finite), 0.9))
+
+
+def _coverage(records, entering: np.ndarray, label: str, braking) -> tuple[bool, int, int, str]:
     """Whether the applications P(stable) rests on (``entering``) are at least
-    ``MIN_USABLE_SHARE`` of the procedure's: ``(covers, their number, the sentence why not
-    or "")``."""
-    n_entering, n_all = int(np.count_nonzero(entering)), len(records)
+    ``MIN_USABLE_SHARE`` of the procedure's brakings (``braking``: (n,) bool, None: all):
+    ``(covers, their number, the number of brakings, the sentence why not or "")``."""
+    braking = np.ones(len(records), dtype=bool) if braking is None else np.asarray(braking, dtype=bool)
+    n_entering, n_all = int(np.count_nonzero(entering)), int(np.count_nonzero(braking | entering))
     if n_all and n_entering >= MIN_USABLE_SHARE * n_all:
-        return True, n_entering, ""
-    before = [r.reason for r in records if not (r.strategy or r.status != "failed")]
-    return False, n_entering, _coverage_sentence(label, n_entering, n_all, before)
+        return True, n_entering, n_all, ""
+    before = [r.reason for r, b in zip(records, braking) if b and not (r.strategy or r.status != "failed")]
+    return False, n_entering, n_all, _coverage_sentence(label, n_entering, n_all, before, len(records) - n_all)
 
 
-def _coverage_sentence(label: str, n_entering: int, n_all: int, before: list[str]) -> str:
+def _coverage_sentence(label: str, n_entering: int, n_all: int, before: list[str], unloaded: int = 0) -> str:
     """Why P(stable) is not determined when its applications are a minority of the procedure's
     (``before``: the reasons of the applications that failed before the law was fitted)."""
     from ..data.reasons import SHOWN_KINDS, reason_counts
@@ -160,15 +179,17 @@ def _coverage_sentence(label: str, n_entering: int, n_all: int, before: list[str
     kinds = ", ".join(f"{kind} ×{n}" for kind, n in reason_counts(before)[:SHOWN_KINDS])
     why = (f"{len(before)} of {n_all} failed before the {label} law could be fitted ({kinds}; each "
            "application's reason in applications.csv)" if before else "the others were not usable")
-    return (f"Its P(stable) is not determined: {n_entering} of the procedure's {n_all} applications "
+    blocks = f" (besides {unloaded} unloaded block(s))" if unloaded else ""
+    return (f"Its P(stable) is not determined: {n_entering} of the procedure's {n_all} brakings{blocks} "
             f"{'enters' if n_entering == 1 else 'enter'} it and {why}; a minority cannot stand for the procedure.")
 
 
-def verdict(records, usable: np.ndarray, label: str, dynamic: bool) -> dict:
+def verdict(records, usable: np.ndarray, label: str, dynamic: bool, braking=None) -> dict:
     """The adequacy entry of one model (summary.json ``results.MODEL.adequacy``).
 
     records: the model's :class:`~.tasks.AppRecord` list; usable: bool (n,) the applications
-    that enter P(stable); dynamic: the law has states or inputs (its residuals are tested).
+    that enter P(stable); dynamic: the law has states or inputs (its residuals are tested);
+    braking: bool (n,) the applications that were loaded (:func:`brakings`; None: all).
     An ``inadmissible`` application that enters P(stable) at its posterior under the
     population (:mod:`.pooled`) counts as rejected here: its own fit is outside the law's
     region, so it is no evidence that the law describes the data.
@@ -185,13 +206,13 @@ def verdict(records, usable: np.ndarray, label: str, dynamic: bool) -> dict:
     n_tested = sum(1 for r, u in zip(records, usable) if u and any(
         k.startswith(PREFIX + "r2_") and v is not None and np.isfinite(v) for k, v in r.adequacy.items()))
     n_tested = n_tested if dynamic else 0
-    covers, n_entering, why_not = _coverage(records, entering, label)
+    covers, n_entering, n_brakings, why_not = _coverage(records, entering, label, braking)
     determined = bool(n_fitted) and share >= MIN_USABLE_SHARE and covers
     sentence = _sentence(label, reasons, determined or not covers, n_usable, n_fitted, unidentified, n_tested)
     return {"verdict": "adequate" if not reasons else "not identified" if unidentified else "not adequate",
             "reasons": reasons,
             "sentence": " ".join(filter(None, [sentence, why_not])),
-            "p_stable_determined": determined, "n_procedure": len(records), "n_entering": n_entering,
+            "p_stable_determined": determined, "n_procedure": n_brakings, "n_entering": n_entering,
             "n_fitted": n_fitted, "n_usable": n_usable,
             "usable_share": share, "rejected": rejected, "n_with_statistics": len(with_stats),
             "median": medians, "residuals_tested": bool(dynamic),

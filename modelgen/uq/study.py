@@ -121,6 +121,7 @@ class ModelStudy:
     model: object = None              # the loaded model (the study's workspace)
     evaluator: object = None          # symbolic models: its evaluator for the study's backend (None: matrix)
     prepared: object = None           # its friction law prepared for fitting (:func:`.tasks.prepared_law`)
+    brakings: np.ndarray | None = None  # (n,) bool: the application was loaded (:func:`.adequacy.brakings`)
 
     def band_names(self) -> tuple:
         if self.bands:
@@ -478,7 +479,7 @@ def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | No
     strategies = _count(r.strategy for r in ms.records if r.strategy)
     n_fail = int(np.sum(~valid))
     reasons = _count(r.reason for r, v in zip(ms.records, valid) if not v)
-    fit = adequacy.verdict(ms.records, valid, ms.label, bool(ms.n_law_states() or ms.law_inputs))
+    fit = adequacy.verdict(ms.records, valid, ms.label, bool(ms.n_law_states() or ms.law_inputs), ms.brakings)
     return {
         "label": ms.label,
         "friction_law": ms.law,
@@ -822,8 +823,7 @@ def _run(data, columns, plan: StudyPlan, evaluators: dict, executor: Executor, s
     with stages.stage("stability"):
         studies = {n: _analyse(models[n], by_model[n], options, sims[n].s if n in sims else None, steps[n])
                    for n in options.models}
-        for n, ms in studies.items():
-            ms.source, ms.prepared = plan.models[n].source, laws[n]
+        _attach_context(studies, plan, laws, apps)
         _require_usable(studies, path)       # before any figure of them is drawn
         stages.publish("studies", studies)   # figures that need only these are drawn meanwhile
     with stages.stage("statistics"):
@@ -846,6 +846,14 @@ def _run(data, columns, plan: StudyPlan, evaluators: dict, executor: Executor, s
     reader = {a.id: a.decisions() for a in procedure.index}
     return StudyResult(summary, studies, _mean_cof(apps, by_model), example,
                        np.array([int(a.id) for a in apps], dtype=np.int64), reader)
+
+
+def _attach_context(studies: dict, plan: StudyPlan, laws: dict, apps) -> None:
+    """Each model study's source, prepared law and the procedure's brakings (the applications
+    that were loaded, :func:`.adequacy.brakings`, from the reader's force plateaus)."""
+    brakings = adequacy.brakings([a.decisions.get("force_plateau_n") for a in apps])
+    for n, ms in studies.items():
+        ms.source, ms.prepared, ms.brakings = plan.models[n].source, laws[n], brakings
 
 
 def _attach_summary(ms: ModelStudy, summary: dict, entries: dict, name: str, step) -> None:
