@@ -116,6 +116,33 @@ def test_full_solver_over_an_executor_agrees_with_the_reduced_step(files):
     assert full.describe() == "sparse" and reduced.describe() == "reduced"
 
 
+def test_the_sensitivity_checks_full_solve_skips_the_condition_numbers(files, monkeypatch):
+    """The sensitivity check compares max Re only: its full solve runs without condition
+    numbers (tolerances NaN), and its eigenvalues are those of a solve with them."""
+    model = modelgen.load_model(files["coulomb"])
+    options = FEStudyOptions(ranges={"Omega": RANGE}, map_points=0, checks=1, levels=2, sensitivity={"kappa_R": (1.2,)})
+    stability = FEStability(model, options, seed=1)
+    calls = []
+    solve_sets = stability.full.solve_sets
+
+    def spy(P, region, *args, **kwargs):
+        results = solve_sets(P, region, *args, **kwargs)
+        calls.append((kwargs.get("accuracy", True), P, results))
+        return results
+
+    monkeypatch.setattr(stability.full, "solve_sets", spy)
+    stability.max_real({"mu": np.array([0.45, 0.55, 0.6, 0.7])}, np.array([1, 1, 2, 2]),
+                       np.array([True, False, True, False]))
+    accuracy, P, results = calls[-1]  # the last full solve: the sensitivity check
+    assert accuracy is False and np.isnan(results[0].tolerances).all()
+    assert all(a for a, _, _ in calls[:-1])  # the held-back checks keep theirs (the study's tolerance)
+    again = model.evaluator().solve_sets(P, stability.region)
+    assert np.isfinite(again[0].tolerances).all()
+    assert np.array_equal(results[0].eigenvalues, again[0].eigenvalues)
+    check = stability.report["sensitivity"][1]["check"]
+    assert check["max_real_full"] == float(again[0].eigenvalues.real.max())
+
+
 def test_mode_grouping_and_stratified_draws():
     lam = [np.array([2.0 + 2 * np.pi * 1000j, -1 + 5j, 1.0 - 2 * np.pi * 1000j]),
            np.array([3.0 + 2 * np.pi * 1010j, 0.5 + 2 * np.pi * 3000j])]

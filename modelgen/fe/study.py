@@ -582,13 +582,16 @@ class FEStability:
 
     def _sensitivity_checks(self, checks: list) -> None:
         """Per ``(record, params, top, ok)``: one full solve at the set whose reduced max Re
-        is nearest 0, all of them in one call (solved side by side), into ``record["check"]``."""
+        is nearest 0, all of them in one call (solved side by side), into ``record["check"]``.
+        The check compares max Re only, so its solves skip the condition numbers (the same
+        eigenvalues; on M0 two sparse LUs and their inverse iterations per solve, a fifth of it)."""
         if not checks:
             return
         picked = [int(np.flatnonzero(ok)[np.argmin(np.abs(top[ok]))]) for _, _, top, ok in checks]
         P = np.concatenate([self.full.parameter_array({k: np.asarray(v)[j:j + 1] for k, v in params.items()})
                             for (_, params, _, _), j in zip(checks, picked)], axis=1)
-        exact = max_real_of([r.eigenvalues for r in self.full.solve_sets(P, self.region, executor=self.executor)])
+        exact = max_real_of([r.eigenvalues for r in self.full.solve_sets(P, self.region, executor=self.executor,
+                                                                          accuracy=False)])
         mu0 = self.model.system.operating_point(P).mu
         for (record, _, top, _), j, e, mu in zip(checks, picked, exact, mu0):
             record["check"] = {"max_real_full": float(e), "max_real_reduced": float(top[j]),
