@@ -41,6 +41,7 @@ error <~ 1e-6. Needs the M0 matrices (see modelgen/fe/m0.py). Usage::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import statistics
 import tempfile
@@ -69,6 +70,103 @@ class Solved:
 
     def eigenvalues(self, params, region):
         return self.known
+
+
+# ---------------------------------------------------------------------------- previous implementation
+# The continuation's Riccati iteration and small-block steps as they were before every set of a
+# group stopped at its own convergence (every set stepped as often as the group's slowest one):
+# kept here as the reference the benchmark times the continuation against.
+
+def previous_decouple(B, nt, allowed, region):
+    """``modelgen.fe.continuation._decouple`` before the per-set stop (same returns, with the
+    steps summed over the sets)."""
+    from modelgen.fe import continuation as fc
+
+    re_lo, _, im_lo, im_hi = region
+    n = B.shape[0]
+    BTT, BTU, BUT, BUU = B[:, :nt, :nt], B[:, :nt, nt:], B[:, nt:, :nt], B[:, nt:, nt:]
+    t, u = np.arange(nt), np.arange(B.shape[1] - nt)
+    FTT, FUU = BTT.copy(), BUU.copy()
+    FTT[:, t, t] = 0
+    FUU[:, u, u] = 0
+    G = 1 / (BUU[:, u, u][:, :, None] - BTT[:, t, t][:, None, :])
+    Y = -BUT * G
+    reach = np.abs(BTU).sum(axis=2).max(axis=1)
+    converged = np.zeros(n, dtype=bool)
+    iterations = 0
+    while iterations < fc.MAX_ITERATIONS and not converged.all():
+        right = BTU @ Y
+        right += FTT
+        new = Y @ right
+        new -= FUU @ Y
+        new -= BUT
+        new *= G
+        step = np.abs(new - Y).reshape(n, -1).max(axis=1)
+        Y = new
+        iterations += 1
+        converged = (step <= fc.Y_TOL) | (step * reach <= allowed)
+    W = BUU - Y @ BTU
+    w = W[:, u, u]
+    size = np.abs(W)
+    ok = np.zeros(n, dtype=bool)
+    for radius in (size.sum(axis=2) - np.abs(w), size.sum(axis=1) - np.abs(w)):
+        outside = (w.real + radius < re_lo) | (w.imag + radius < im_lo) | (w.imag - radius > im_hi)
+        ok |= np.all(outside, axis=1)
+    ok &= converged
+    if not ok.any():
+        return ok, None, iterations, n * iterations
+    return ok, previous_small_eigenvalues(BTT[ok] + BTU[ok] @ Y[ok]), iterations, n * iterations
+
+
+def previous_small_eigenvalues(S):
+    """``modelgen.fe.continuation._small_eigenvalues`` before a block that is done stopped stepping."""
+    from modelgen.fe import continuation as fc
+
+    n, k, _ = S.shape
+    out = np.empty((n, k), dtype=complex)
+    if not n:
+        return out
+    i = np.arange(k)
+    eye = np.eye(k)
+    scale = np.abs(S).reshape(n, -1).max(axis=1)
+    done = np.zeros(n, dtype=bool)
+    T = S
+    with np.errstate(all="ignore"):
+        for step in range(fc.SMALL_STEPS + 1):
+            d = T[:, i, i]
+            Z = T / (d[:, None, :] - d[:, :, None])
+            Z[:, i, i] = 0
+            if step:
+                done = fc._diagonal_is_eigenvalues(T, Z, scale)
+                if done.all() or step == fc.SMALL_STEPS:
+                    break
+            Z += eye
+            try:
+                T = np.linalg.solve(Z, T @ Z)
+            except np.linalg.LinAlgError:
+                break
+    out[done] = T[done][:, i, i]
+    if not done.all():
+        out[~done] = np.linalg.eigvals(S[~done])
+    return out
+
+
+class previous_continuation:
+    """A context running the continuation with :func:`previous_decouple` (the code of ``main``
+    before the per-set stop)."""
+
+    def __enter__(self):
+        from modelgen.fe import continuation as fc
+
+        self.saved = fc._decouple
+        fc._decouple = previous_decouple
+        return self
+
+    def __exit__(self, *exc):
+        from modelgen.fe import continuation as fc
+
+        fc._decouple = self.saved
+        return False
 
 
 def verdict(ok: bool) -> str:
@@ -195,9 +293,9 @@ def speed_reduction(model, full, repeat: int, compress_tol: float = 1e-5) -> dic
 def dynamic_law_sets(repeat: int, n_sets: int = 2000) -> dict:
     """Per-set cost of the reduced model of the shipped example with Ostermeyer's dynamic law
     (pad on a strip, 220 DOF, law states bordered): ``n_sets`` sets over Omega and the law's
-    beta, now, with the previous implementation (``low_rank = False``, ``once = False``: the
-    continuation's ``B`` from the rows themselves) and with LAPACK for every set
-    (``continuation = False``), interleaved in the same run."""
+    beta, now, with the previous implementation (:func:`previous_decouple`: every set of a
+    group stepping as often as its slowest) and with LAPACK for every set
+    (``continuation = False``), interleaved in the same run; wall and process CPU time."""
     import modelgen
     from modelgen.fe.example import write_example
 
@@ -214,19 +312,21 @@ def dynamic_law_sets(repeat: int, n_sets: int = 2000) -> dict:
           f"{'agree' if all(c['stable_full'] == c['stable_reduced'] for c in checks) else 'DIFFER'}")
     rng = np.random.default_rng(0)
     sets = {"Omega": rng.uniform(40.0, 80.0, n_sets), "beta": rng.uniform(1500.0, 2500.0, n_sets)}
-    variants = {"now": {}, "previous": {"low_rank": False, "once": False}, "reference": {"continuation": False}}
+    variants = {"now": {}, "previous": {"previous": True}, "reference": {"continuation": False}}
     runs = {name: [] for name in variants}
+    cpu = {name: [] for name in variants}
     results, accepted = {}, 0
     for _ in range(repeat):  # interleaved: all see the same load
-        for name, settings in variants.items():  # previous: main before the low-rank rows; reference: LAPACK
+        for name, settings in variants.items():  # previous: main's continuation (previous_decouple); reference: LAPACK
             reduced.continuation = settings.get("continuation", True)
-            reduced.low_rank = settings.get("low_rank", True)
-            reduced.once = settings.get("once", True)
-            t, results[name] = timed(lambda: reduced.eigenvalues(sets))
+            with previous_continuation() if settings.get("previous") else contextlib.nullcontext():
+                started = time.process_time()
+                t, results[name] = timed(lambda: reduced.eigenvalues(sets))
+                cpu[name].append((time.process_time() - started) / n_sets)
             runs[name].append(t / n_sets)
             if name == "now":
                 accepted = reduced.tracked["accepted"]
-    reduced.continuation, reduced.low_rank, reduced.once = True, True, True
+    reduced.continuation = True
     out = {name: statistics.median(values) for name, values in runs.items()}
     same = all(x.size == y.size for x, y in zip(results["now"], results["reference"]))
     agree = max(float(np.abs(x - y).max() / np.abs(y).max()) for x, y in zip(results["now"], results["reference"])
@@ -234,6 +334,10 @@ def dynamic_law_sets(repeat: int, n_sets: int = 2000) -> dict:
     max_re = {name: max(abs(float(x.real.max()) - float(y.real.max())) for x, y in
                         zip(results["now"], results[name]) if y.size) for name in ("previous", "reference")}
     listed = {name: ", ".join(f"{1e3 * x:.2f}" for x in runs[name]) for name in variants}
+    out_cpu = {name: statistics.median(values) for name, values in cpu.items()}
+    print(f"  CPU time per set (two threads): now {1e3 * out_cpu['now']:.3f} ms, previous "
+          f"{1e3 * out_cpu['previous']:.3f} ms (ratio {out_cpu['previous'] / out_cpu['now']:.2f}), LAPACK "
+          f"{1e3 * out_cpu['reference']:.3f} ms (ratio {out_cpu['reference'] / out_cpu['now']:.2f})")
     print(f"dynamic law (Ostermeyer, example pad on strip, n = {model.system.n}, reduced d = {reduced.d}, "
           f"{reduced.size} first-order states): {1e3 * out['now']:.3f} ms per set over {n_sets} sets ({accepted} by "
           f"the continuation; runs {listed['now']}); previous implementation {1e3 * out['previous']:.3f} ms (runs "
@@ -395,29 +499,35 @@ def default_study(path, ranges: dict | None = None) -> dict:
 
 
 def study_against_reference(path, repeat: int) -> dict:
-    """The default-procedure M0 study (item 4) as it is and with the previous implementation
-    kept as the reference (LAPACK's every eigenvalue of every reduced set:
-    ``ReducedEvaluator.continuation = False``, the code of the previous ``main``),
-    interleaved so both see the same load; medians of ``repeat``; every number compared."""
+    """The default-procedure M0 study (item 4) as it is, with the previous continuation
+    (:func:`previous_decouple`) and with LAPACK's every eigenvalue of every reduced set
+    (``ReducedEvaluator.continuation = False``), interleaved so all see the same load (the order
+    rotated); medians of ``repeat`` of wall and process CPU time; every number compared."""
     from modelgen.fe.reduce import ReducedEvaluator
     from modelgen.fe.study import FEStudyOptions
     from modelgen.runtime.progress import Stages
     from modelgen.uq.study import StudyOptions, run_study
 
-    def run(reference: bool):
-        ReducedEvaluator.continuation = not reference
+    def run(variant: str):
+        ReducedEvaluator.continuation = variant != "reference"
         try:
-            return timed(lambda: run_study(None, options=StudyOptions(models=(str(path),), fe=FEStudyOptions()),
-                                           stages=Stages(quiet=True)))
+            with previous_continuation() if variant == "previous" else contextlib.nullcontext():
+                started = time.process_time()
+                t, result = timed(lambda: run_study(None, options=StudyOptions(models=(str(path),),
+                                                                                fe=FEStudyOptions()),
+                                                    stages=Stages(quiet=True)))
+                return t, time.process_time() - started, result
         finally:
             ReducedEvaluator.continuation = True
 
-    times, results = {"now": [], "reference": []}, {}
+    names = ("now", "previous", "reference")
+    times, cpu, results = {key: [] for key in names}, {key: [] for key in names}, {}
     for k in range(repeat):
-        for name in ("now", "reference") if k % 2 == 0 else ("reference", "now"):
-            t, results[name] = run(name == "reference")
+        for name in names[k % 3:] + names[:k % 3]:  # interleaved, the order rotated
+            t, c, results[name] = run(name)
             times[name].append(t)
-            print(f"  study ({name}): {t:.1f} s (load {load_average()})", flush=True)
+            cpu[name].append(c)
+            print(f"  study ({name}): {t:.1f} s, CPU {c:.1f} s (load {load_average()})", flush=True)
     (name,) = results["now"].models
     now, ref = (results[key].summary["results"][name] for key in ("now", "reference"))
     a, b = results["now"].models[name].values, results["reference"].models[name].values
@@ -431,10 +541,19 @@ def study_against_reference(path, repeat: int) -> dict:
             and [e["p_stable"] for e in fe_now.get("sensitivity", [])] ==
             [e["p_stable"] for e in fe_ref.get("sensitivity", [])])
     med = {key: statistics.median(v) for key, v in times.items()}
-    print(f"M0 study, default procedure: {med['now']:.1f} s now, {med['reference']:.1f} s with the previous "
-          f"implementation (ratio {med['reference'] / med['now']:.2f}; runs now "
-          f"{', '.join(f'{x:.1f}' for x in times['now'])}, reference "
-          f"{', '.join(f'{x:.1f}' for x in times['reference'])})")
+    med_cpu = {key: statistics.median(v) for key, v in cpu.items()}
+    listed = {key: ", ".join(f"{x:.1f}" for x in v) for key, v in times.items()}
+    print(f"M0 study, default procedure: {med['now']:.1f} s now (runs {listed['now']}), {med['previous']:.1f} s "
+          f"with the previous continuation (runs {listed['previous']}, ratio {med['previous'] / med['now']:.2f}), "
+          f"{med['reference']:.1f} s with LAPACK for every set (runs {listed['reference']}, ratio "
+          f"{med['reference'] / med['now']:.2f}); CPU {med_cpu['now']:.1f} s, {med_cpu['previous']:.1f} s (ratio "
+          f"{med_cpu['previous'] / med_cpu['now']:.2f}), {med_cpu['reference']:.1f} s (ratio "
+          f"{med_cpu['reference'] / med_cpu['now']:.2f})")
+    p_vals = results["previous"].models[name].values
+    both = np.isfinite(p_vals) & ok
+    print(f"  max Re of the grid sets against the previous continuation: largest difference "
+          f"{float(np.max(np.abs(a[both] - p_vals[both]))) if both.any() else 0.0:.1e} 1/s; P(stable) "
+          f"{results['previous'].summary['results'][name]['p_stable']['nominal']:.4f}")
     print(f"  P(stable) {now['p_stable']['nominal']:.4f} [{now['p_stable']['min']:.4f}, {now['p_stable']['max']:.4f}] "
           f"(reference {ref['p_stable']['nominal']:.4f}); verdicts {fe_now['verdicts']}; d = "
           f"{fe_now['reduced']['dimension']} (reference {fe_ref['reduced']['dimension']}); max Re of the "
@@ -447,7 +566,8 @@ def study_against_reference(path, repeat: int) -> dict:
     print(f"  stage seconds now: {fe_now['reduced']['seconds']}, sensitivity {fe_now['seconds'].get('sensitivity')}")
     print(f"  stage seconds reference: {fe_ref['reduced']['seconds']}, sensitivity "
           f"{fe_ref['seconds'].get('sensitivity')}")
-    return {"time": med["now"], "reference": med["reference"], "same": same, "worst": worst, "tolerance": tol}
+    return {"time": med["now"], "reference": med["reference"], "previous": med["previous"], "same": same,
+            "worst": worst, "tolerance": tol}
 
 
 def core_rows(args, a, b, c, base) -> list:
@@ -520,14 +640,15 @@ def main():
     if args.study_reference:
         if args.dynamic_law:
             f = dynamic_law_sets(args.repeat)
-            print(f"  [{verdict(f['now'] <= 0.002)}] dynamic-law reduced set: {1e3 * f['now']:.3f} ms (<= 2 ms; LAPACK "
-                  f"for every set {1e3 * f['reference']:.3f} ms in this run, load {load_average()})")
+            print(f"  [{verdict(f['now'] <= 0.002)}] dynamic-law reduced set: {1e3 * f['now']:.3f} ms (<= 2 ms; "
+                  f"previous continuation {1e3 * f['previous']:.3f} ms, LAPACK for every set "
+                  f"{1e3 * f['reference']:.3f} ms in this run, load {load_average()})")
         r = study_against_reference(path, args.repeat)
         same = r["same"] and r["worst"] <= r["tolerance"]
         print(f"\nACCEPTANCE (load average at start {start_load}, at end {load_average()})\n"
               f"  [{verdict(r['time'] <= 30.0)}] FE study, default procedure: {r['time']:.1f} s (<= 30 s; previous "
-              f"implementation {r['reference']:.1f} s in this run)\n"
-              f"  [{verdict(same)}] same numbers as the previous implementation (max Re to {r['worst']:.1e} 1/s)")
+              f"continuation {r['previous']:.1f} s, LAPACK for every set {r['reference']:.1f} s in this run)\n"
+              f"  [{verdict(same)}] same numbers as LAPACK for every set (max Re to {r['worst']:.1e} 1/s)")
         return
     t_load, model = timed(lambda: modelgen.load_model(path))
     print(f"M0: n = {model.system.n}, matrices read and checked in {t_load:.2f} s")

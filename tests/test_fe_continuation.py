@@ -198,3 +198,62 @@ def test_a_small_shift_with_a_large_step_is_not_taken_for_the_eigenvalues():
     Z = np.array([[[0.0, 1e-30], [-0.5, 0.0]], [[0.0, 1e-30], [-1e-5, 0.0]]], dtype=complex)
     assert continuation._diagonal_is_eigenvalues(T, Z, np.ones(2)).tolist() == [False, True]
     assert not continuation._diagonal_is_eigenvalues(T * np.nan, Z, np.ones(2)).any()
+
+
+def _group_matrices(rng, sizes=(6, 18), couplings=(0.0, 2e-3)):
+    """A group of nearly diagonal ``B`` (one per coupling): T (the first ``sizes[0]``) near the
+    band, U far from it, off-diagonal entries ``coupling`` times the smallest T-U gap."""
+    nt, nu = sizes
+    lam_t = rng.uniform(-20, 50, nt) + 1j * rng.uniform(1000, 30000, nt)
+    lam_u = rng.uniform(-3000, -400, nu) + 1j * rng.uniform(-60000, 60000, nu)
+    lam = np.concatenate([lam_t, lam_u])
+    gap = np.abs(lam_t[None, :] - lam_u[:, None]).min()
+    m = nt + nu
+    B = []
+    for coupling in couplings:
+        noise = rng.standard_normal((m, m)) + 1j * rng.standard_normal((m, m))
+        np.fill_diagonal(noise, 0)
+        B.append(np.diag(lam) + coupling * gap * noise)
+    return np.array(B), nt
+
+
+def test_a_set_whose_riccati_step_has_converged_takes_no_further_step():
+    """Set 0 is exactly block diagonal (its first step is already the fixed point), set 1 needs
+    several steps: set 0 stops after one, so the steps summed over the sets are 1 + those of
+    set 1 (before, every set of a group stepped as often as the slowest). Both sets' band
+    eigenvalues are LAPACK's."""
+    rng = np.random.default_rng(11)
+    B, nt = _group_matrices(rng)
+    B[0, :nt, nt:] = 0
+    B[0, nt:, nt:] = np.diag(np.diag(B[0, nt:, nt:]))
+    B[0, :nt, :nt] = np.diag(np.diag(B[0, :nt, :nt]))
+    allowed = 1e-13 * np.abs(np.diag(B[1])[:nt]).max()
+    Y, converged, iterations, steps = continuation._riccati(B, nt, allowed)
+    assert converged.all() and iterations >= 3 and steps == 1 + iterations
+    ok, small, _, _ = continuation._decouple(B, nt, allowed, (-100.0, 1000.0, 0.0, 40000.0))
+    assert ok.all()
+    for values, b in zip(small, B):
+        want = np.linalg.eigvals(b)
+        want = want[np.abs(want[:, None] - np.diag(b)[None, :nt]).min(axis=1) < 1.0]
+        assert np.abs(np.sort_complex(values) - np.sort_complex(want)).max() <= 1e-13 * np.abs(want).max()
+
+
+def test_a_small_block_that_is_done_takes_no_further_step(monkeypatch):
+    """Two blocks nearly diagonal (done after one similarity step), two with off-diagonal 1e-2
+    of the gaps (two steps): the second step solves only the two that need it."""
+    rng = np.random.default_rng(5)
+    k = 20
+    d = rng.uniform(-300, 50, k) + 1j * rng.uniform(-1000, 5000, k)
+    gap = np.abs(d[:, None] - d[None, :])[~np.eye(k, dtype=bool)].min()
+    S = np.array([np.diag(d) + c * gap * (rng.standard_normal((k, k)) + 1j * rng.standard_normal((k, k)))
+                  for c in (1e-9, 1e-2, 1e-9, 1e-2)])
+    shapes = []
+    solve = np.linalg.solve
+    monkeypatch.setattr(np.linalg, "solve", lambda a, b: shapes.append(a.shape[0]) or solve(a, b))
+    got = continuation._small_eigenvalues(S)
+    assert shapes == [4, 2]
+    for g, s in zip(got, S):
+        want = np.linalg.eigvals(s)
+        assert np.abs(g[:, None] - want[None, :]).min(axis=1).max() <= 1e-13 * np.abs(want).max()
+        assert np.abs(want[:, None] - g[None, :]).min(axis=1).max() <= 1e-13 * np.abs(want).max()
+

@@ -87,7 +87,8 @@ def region_eigenvalues(A: np.ndarray, terms: np.ndarray, coef: np.ndarray, rows:
     ``terms`` (n_terms, len(rows), m): the affine terms of the rows ``rows`` of ``A``, with
     ``A[s][rows] = A[r][rows] + sum_k (coef[k, s] - coef[k, r]) terms[k]`` for any two sets
     (the other rows do not depend on the set); ``coef`` (n_terms, N). Returns the list and
-    counts ``{"groups", "accepted", "iterations"}``.
+    counts ``{"groups", "accepted", "iterations", "steps"}`` (``steps``: Riccati steps summed over the
+    sets, each set stepping until its own step has converged).
 
     ``factors`` ``(U (N, k, p), V (N, p, m), which)`` for rows that are affine plus a change of
     low rank (a law's coupling and states): ``A[s][rows] = sum_j coef[which[j], s] terms[j] +
@@ -96,7 +97,7 @@ def region_eigenvalues(A: np.ndarray, terms: np.ndarray, coef: np.ndarray, rows:
     the generic path (``terms`` None: the rows taken from ``A`` itself)."""
     N = A.shape[0]
     out: list = [None] * N
-    stats = {"groups": 0, "accepted": 0, "iterations": 0}
+    stats = {"groups": 0, "accepted": 0, "iterations": 0, "steps": 0}
     rest = order(coef)
     while rest.size >= MIN_GROUP:
         done = _group(A, int(rest[min(group // 2, rest.size - 1)]), rest, terms, coef, rows, region, out, stats,
@@ -125,8 +126,9 @@ def _group(A, r, candidates, terms, coef, rows, region, out, stats, group, facto
             idx, B = _affine(r, candidates, terms, coef, rows, region, scale, lam[nt:], X, Xi, C, nt, group)
         if idx.size < MIN_GROUP:
             return alone
-        ok, small, iterations = _decouple(B, nt, EIGENVALUE_TOL * np.abs(lam[:nt]).max(), region)
+        ok, small, iterations, steps = _decouple(B, nt, EIGENVALUE_TOL * np.abs(lam[:nt]).max(), region)
     stats["iterations"] += iterations
+    stats["steps"] += steps
     if small is not None:
         small, doubtful = _real_axis(small, region)
         for j, values, bad in zip(np.flatnonzero(ok), small, doubtful):
@@ -259,34 +261,14 @@ def _reference(Ar: np.ndarray, region):
 def _decouple(B: np.ndarray, nt: int, allowed: float, region):
     """The Riccati iteration and the certificate (module doc) for the group's ``B`` (n, m, m)
     with ``T`` the first ``nt`` indices; ``allowed``: the eigenvalue change the last step may
-    leave. Returns ``(accepted (n,), eigenvalues of T of the accepted sets or None, iterations)``."""
+    leave. Returns ``(accepted (n,), eigenvalues of T of the accepted sets or None, iterations,
+    steps summed over the sets)``; a set leaves the iteration once its own step has converged
+    (:func:`_riccati`)."""
     re_lo, _, im_lo, im_hi = region
     n = B.shape[0]
-    BTT, BTU, BUT, BUU = B[:, :nt, :nt], B[:, :nt, nt:], B[:, nt:, :nt], B[:, nt:, nt:]
-    t, u = np.arange(nt), np.arange(B.shape[1] - nt)
-    FTT, FUU = BTT.copy(), BUU.copy()
-    FTT[:, t, t] = 0
-    FUU[:, u, u] = 0
-    G = BUU[:, u, u][:, :, None] - BTT[:, t, t][:, None, :]
-    G = 1 / G  # the step multiplies by the reciprocal gaps
-    Y = -BUT * G
-    # how far a change of Y moves the small block B_TT + B_TU Y (rounding of the similarity
-    # is of the order of ``allowed`` too)
-    reach = np.abs(BTU).sum(axis=2).max(axis=1)
-    converged = np.zeros(n, dtype=bool)
-    iterations = 0
-    while iterations < MAX_ITERATIONS and not converged.all():
-        # -B_UT - F_UU Y + Y (F_TT + B_TU Y): one product with Y on the left, in place
-        right = BTU @ Y
-        right += FTT
-        new = Y @ right
-        new -= FUU @ Y
-        new -= BUT
-        new *= G
-        step = np.abs(new - Y).reshape(n, -1).max(axis=1)
-        Y = new
-        iterations += 1
-        converged = (step <= Y_TOL) | (step * reach <= allowed)  # a NaN step never converges
+    BTT, BTU, BUU = B[:, :nt, :nt], B[:, :nt, nt:], B[:, nt:, nt:]
+    Y, converged, iterations, steps = _riccati(B, nt, allowed)
+    u = np.arange(B.shape[1] - nt)
     W = BUU - Y @ BTU
     w = W[:, u, u]
     size = np.abs(W)
@@ -296,8 +278,55 @@ def _decouple(B: np.ndarray, nt: int, allowed: float, region):
         ok |= np.all(outside, axis=1)
     ok &= converged
     if not ok.any():
-        return ok, None, iterations
-    return ok, _small_eigenvalues(BTT[ok] + BTU[ok] @ Y[ok]), iterations
+        return ok, None, iterations, steps
+    return ok, _small_eigenvalues(BTT[ok] + BTU[ok] @ Y[ok]), iterations, steps
+
+
+def _riccati(B: np.ndarray, nt: int, allowed: float) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """``(Y (n, m - nt, nt), converged (n,), iterations, steps summed over the sets)``: the
+    fixed point of the Riccati equation (module doc) per set of ``B``. Each step costs three
+    products per set (``B_TU Y``, ``Y (F_TT + B_TU Y)``, ``F_UU Y``). The sets are taken in
+    the order of their first step's size (those nearest the reference first, which converge
+    first), and a leading run of sets whose step has converged (:data:`Y_TOL`, or a move of the
+    small block below ``allowed``) takes no further step: the others go on as one contiguous
+    block (no copies), so a group costs about the steps its sets need rather than its slowest
+    set's for all of them (M0's study: 4 188 set-steps instead of 5 344)."""
+    n = B.shape[0]
+    BTT, BTU, BUT, BUU = B[:, :nt, :nt], B[:, :nt, nt:], B[:, nt:, :nt], B[:, nt:, nt:]
+    t, u = np.arange(nt), np.arange(B.shape[1] - nt)
+    G = 1 / (BUU[:, u, u][:, :, None] - BTT[:, t, t][:, None, :])  # the step multiplies by the reciprocal gaps
+    Y = -BUT * G
+    first = np.argsort(np.abs(Y).reshape(n, -1).max(axis=1), kind="stable")
+    FTT, FUU = BTT[first], BUU[first]  # the copies the off-diagonal parts need anyway, in that order
+    FTT[:, t, t] = 0
+    FUU[:, u, u] = 0
+    TU, UT, G, Y = BTU[first], BUT[first], G[first], Y[first]
+    # how far a change of Y moves the small block B_TT + B_TU Y (rounding of the similarity
+    # is of the order of ``allowed`` too)
+    reach = np.abs(TU).sum(axis=2).max(axis=1)
+    converged = np.zeros(n, dtype=bool)
+    lo = iterations = steps = 0  # the sets lo: still step
+    while iterations < MAX_ITERATIONS and lo < n:
+        # -B_UT - F_UU Y + Y (F_TT + B_TU Y): one product with Y on the left, in place
+        Ya = Y[lo:]
+        right = TU[lo:] @ Ya
+        right += FTT[lo:]
+        new = Ya @ right
+        new -= FUU[lo:] @ Ya
+        new -= UT[lo:]
+        new *= G[lo:]
+        step = np.abs(new - Ya).reshape(n - lo, -1).max(axis=1)
+        Y[lo:] = new
+        iterations += 1
+        steps += n - lo
+        converged[lo:] |= (step <= Y_TOL) | (step * reach[lo:] <= allowed)  # a NaN step never converges
+        while lo < n and converged[lo]:
+            lo += 1
+    out = np.empty_like(Y)
+    out[first] = Y
+    done = np.empty(n, dtype=bool)
+    done[first] = converged
+    return out, done, iterations, steps
 
 
 def _small_eigenvalues(S: np.ndarray) -> np.ndarray:
@@ -309,7 +338,9 @@ def _small_eigenvalues(S: np.ndarray) -> np.ndarray:
     2^-52 of its largest entry, or (:func:`_diagonal_is_eigenvalues`) the second-order shift
     of each diagonal entry, ``sum_j |s_ij| |Z_ji|``, at most 2^-52 of it with ``|Z| <=``
     :data:`SMALL_Z` (the higher orders then smaller still); a block that does not get there
-    in :data:`SMALL_STEPS` steps (close diagonal entries, a singular step) goes to LAPACK."""
+    in :data:`SMALL_STEPS` steps (close diagonal entries, a singular step) goes to LAPACK. A
+    block that is done takes no further step (on M0's study four blocks in five are done after
+    one step; they were stepped again with the others)."""
     n, k, _ = S.shape
     out = np.empty((n, k), dtype=complex)
     if not n:
@@ -318,6 +349,7 @@ def _small_eigenvalues(S: np.ndarray) -> np.ndarray:
     eye = np.eye(k)
     scale = np.abs(S).reshape(n, -1).max(axis=1)
     done = np.zeros(n, dtype=bool)
+    active = np.arange(n)  # the blocks still stepping (T holds them)
     T = S
     with np.errstate(all="ignore"):
         for step in range(SMALL_STEPS + 1):
@@ -325,15 +357,18 @@ def _small_eigenvalues(S: np.ndarray) -> np.ndarray:
             Z = T / (d[:, None, :] - d[:, :, None])
             Z[:, i, i] = 0
             if step:
-                done = _diagonal_is_eigenvalues(T, Z, scale)
-                if done.all() or step == SMALL_STEPS:
+                finished = _diagonal_is_eigenvalues(T, Z, scale[active])
+                out[active[finished]] = d[finished]
+                done[active[finished]] = True
+                if finished.all() or step == SMALL_STEPS:
                     break
+                if finished.any():  # a block done takes no further step
+                    active, T, Z = active[~finished], T[~finished], Z[~finished]
             Z += eye
             try:
                 T = np.linalg.solve(Z, T @ Z)
             except np.linalg.LinAlgError:
                 break
-    out[done] = T[done][:, i, i]
     if not done.all():
         out[~done] = np.linalg.eigvals(S[~done])
     return out
