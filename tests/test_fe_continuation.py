@@ -257,3 +257,27 @@ def test_a_small_block_that_is_done_takes_no_further_step(monkeypatch):
         assert np.abs(g[:, None] - want[None, :]).min(axis=1).max() <= 1e-13 * np.abs(want).max()
         assert np.abs(want[:, None] - g[None, :]).min(axis=1).max() <= 1e-13 * np.abs(want).max()
 
+
+def test_the_certificate_bounds_the_discs_of_the_rest_without_forming_it():
+    """The discs of ``W = B_UU - Y B_TU`` from bounded radii: every set they accept has every
+    eigenvalue of ``W`` (LAPACK) outside the reported part of the plane, and on a group nearly
+    decoupled they accept what the exact discs of ``W`` accept; a set with an eigenvalue of the
+    rest moved into the band is refused."""
+    rng = np.random.default_rng(13)
+    region = (-100.0, 1000.0, 0.0, 40000.0)
+    B, nt = _group_matrices(rng, couplings=(1e-4, 1e-3, 2e-3, 1e-3))
+    B[3, nt, nt] = 5.0 + 20000j  # an eigenvalue of U inside the band
+    allowed = 1e-13 * np.abs(np.diag(B[0])[:nt]).max()
+    Y, converged, _, _ = continuation._riccati(B, nt, allowed)
+    BTU, BUU = B[:, :nt, nt:], B[:, nt:, nt:]
+    ok = continuation._outside_discs(BUU, Y, BTU, region)
+    assert ok.tolist() == [True, True, True, False]
+    re_lo, _, im_lo, im_hi = region
+    for W, accepted in zip(BUU - Y @ BTU, ok):
+        w = np.diag(W)
+        exact = np.abs(W).sum(axis=1) - np.abs(w)
+        inside = (w.real + exact >= re_lo) & (w.imag + exact >= im_lo) & (w.imag - exact <= im_hi)
+        assert accepted == (not inside.any())  # the exact row discs decide the same here
+        values = np.linalg.eigvals(W)
+        reported = (values.real > re_lo) & (values.imag >= im_lo) & (values.imag <= im_hi)
+        assert not (accepted and reported.any())

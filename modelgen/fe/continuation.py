@@ -26,7 +26,8 @@ Here, per group of neighbouring sets:
    diagonalizing similarities, :func:`_small_eigenvalues`, LAPACK where they do not
    converge), and those of ``U`` are those of ``W = B_UU - Y B_TU``.
 4. **Certificate.** By Gershgorin's theorem every eigenvalue of ``W`` lies in a disc
-   ``|z - w_ii| <= sum_{j != i} |w_ij|``. A set is accepted only when every such disc lies
+   ``|z - w_ii| <= sum_{j != i} |w_ij|`` (the radii bounded by those of ``B_UU`` plus
+   ``|Y| |B_TU|``, :func:`_outside_discs`: ``W`` is not formed). A set is accepted only when every such disc lies
    outside the reported part of the plane (left of ``re_lo``, or beyond an Im bound): no
    eigenvalue of ``U`` is then reported, and the reported ones are those of the small
    block. An eigenvalue of ``T`` within 1e-8 relative of the real axis is real (imaginary
@@ -264,22 +265,34 @@ def _decouple(B: np.ndarray, nt: int, allowed: float, region):
     leave. Returns ``(accepted (n,), eigenvalues of T of the accepted sets or None, iterations,
     steps summed over the sets)``; a set leaves the iteration once its own step has converged
     (:func:`_riccati`)."""
-    re_lo, _, im_lo, im_hi = region
-    n = B.shape[0]
     BTT, BTU, BUU = B[:, :nt, :nt], B[:, :nt, nt:], B[:, nt:, nt:]
     Y, converged, iterations, steps = _riccati(B, nt, allowed)
-    u = np.arange(B.shape[1] - nt)
-    W = BUU - Y @ BTU
-    w = W[:, u, u]
-    size = np.abs(W)
-    ok = np.zeros(n, dtype=bool)
-    for radius in (size.sum(axis=2) - np.abs(w), size.sum(axis=1) - np.abs(w)):  # row, column discs
-        outside = (w.real + radius < re_lo) | (w.imag + radius < im_lo) | (w.imag - radius > im_hi)
-        ok |= np.all(outside, axis=1)
-    ok &= converged
+    ok = _outside_discs(BUU, Y, BTU, region) & converged
     if not ok.any():
         return ok, None, iterations, steps
     return ok, _small_eigenvalues(BTT[ok] + BTU[ok] @ Y[ok]), iterations, steps
+
+
+def _outside_discs(BUU: np.ndarray, Y: np.ndarray, BTU: np.ndarray, region) -> np.ndarray:
+    """Per set (n,): whether every Gershgorin disc of ``W = B_UU - Y B_TU`` (row discs, or
+    column discs) lies outside the reported part of the plane (left of ``re_lo`` or beyond an
+    Im bound). The discs' centres are ``W``'s diagonal; their radii are bounded without forming
+    ``W``: the off-diagonal row sums of ``|B_UU|`` plus ``|Y| (|B_TU| 1)`` (columns: plus
+    ``(1ᵀ|Y|) |B_TU|``), which holds every off-diagonal sum of ``|W|`` (the product ``Y B_TU``,
+    |U|² |T| per set, was as large as a Riccati step's largest product)."""
+    re_lo, _, im_lo, im_hi = region
+    u = np.arange(BUU.shape[1])
+    size = np.abs(BUU)
+    own = size[:, u, u]
+    w = BUU[:, u, u] - np.einsum("nik,nki->ni", Y, BTU)
+    y, b = np.abs(Y), np.abs(BTU)
+    rows = size.sum(axis=2) - own + (y @ b.sum(axis=2)[:, :, None])[:, :, 0]
+    columns = size.sum(axis=1) - own + (y.sum(axis=1)[:, None, :] @ b)[:, 0, :]
+    ok = np.zeros(BUU.shape[0], dtype=bool)
+    for radius in (rows, columns):
+        outside = (w.real + radius < re_lo) | (w.imag + radius < im_lo) | (w.imag - radius > im_hi)
+        ok |= np.all(outside, axis=1)
+    return ok
 
 
 def _riccati(B: np.ndarray, nt: int, allowed: float) -> tuple[np.ndarray, np.ndarray, int, int]:
