@@ -110,17 +110,22 @@ def _type_checking(node: ast.AST) -> bool:
         or (isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"))
 
 
+#: the nodes an import statement can stand in: statements and the clauses of ``try`` and ``match``
+#: (an expression holds no statement, so the walk does not enter one)
+_HOLDERS = (ast.stmt, ast.excepthandler, ast.match_case)
+
+
 def _imports(tree: ast.AST):
     """(node, in_function) for every import, skipping ``if TYPE_CHECKING:`` blocks."""
     stack = [(tree, False)]
     while stack:
         node, inside = stack.pop()
         for child in ast.iter_child_nodes(node):
-            if _type_checking(child):
+            if not isinstance(child, _HOLDERS) or _type_checking(child):
                 continue
             if isinstance(child, ast.Import | ast.ImportFrom):
                 yield child, inside
-            stack.append((child, inside or isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef | ast.Lambda)))
+            stack.append((child, inside or isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef)))
 
 
 def _targets(node, package: str, modules: dict[str, Path]) -> list[str]:
@@ -145,16 +150,32 @@ def _known(name: str, modules: dict[str, Path]) -> str | None:
     return name or None
 
 
+#: path -> ((mtime_ns, size), tree) of every module :func:`parse` read in this process
+_TREES: dict[Path, tuple[tuple[int, int], ast.Module]] = {}
+
+
+def parse(path: Path) -> ast.Module:
+    """The module at ``path`` parsed, once per process while the file stays the same (the
+    graph and ``options_walk.py`` read the same files; neither changes a tree)."""
+    st = path.stat()
+    stamp = (st.st_mtime_ns, st.st_size)
+    hit = _TREES.get(path)
+    if hit is None or hit[0] != stamp:
+        hit = _TREES[path] = (stamp, ast.parse(path.read_text(), filename=str(path)))
+    return hit[1]
+
+
 def build(root: Path = ROOT) -> Graph:
     modules = module_names(root)
     graph = Graph(modules)
+    seen: set[Arrow] = set()
     for name, path in modules.items():
-        tree = ast.parse(path.read_text(), filename=str(path))
         package = _package(name, path)
-        for node, inside in _imports(tree):
+        for node, inside in _imports(parse(path)):
             for target in _targets(node, package, modules):
                 arrow = Arrow(name, target, node.lineno, inside)
-                if target is not None and target.startswith(root.name) and arrow not in graph.arrows:
+                if target is not None and target.startswith(root.name) and arrow not in seen:
+                    seen.add(arrow)
                     graph.arrows.append(arrow)
     return graph
 

@@ -85,7 +85,7 @@ class Call:
 
 
 def _read(name: str, path: Path, modules: dict) -> Module:
-    tree = ast.parse(path.read_text(), filename=str(path))
+    tree = graph.parse(path)
     out = Module(name)
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     for node in tree.body:
