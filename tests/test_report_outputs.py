@@ -128,16 +128,20 @@ def test_write_outputs(result, tmp_path):
 
 def test_bias_figures_take_each_models_own_time_axis(result):
     """A law fitted on averaged windows (output error) keeps a shorter trace than one fitted
-    on every sample: each model's bias figure and the comparison use its own time axis."""
+    on every sample: each model's bias figure and the comparison use its own time axis.
+    Of the study's figures (what :func:`write.build_figures` draws) the three that take the
+    example's time axes are drawn here; the study's other figures do not read the example."""
     from dataclasses import replace as dc_replace
 
     t_long, t_short = np.arange(200) * 0.1, np.arange(50) * 0.4
     example = {"application": 1, "time": t_long, "times": {"m_coulomb": t_long, "m_ostermeyer": t_short},
                "biases": {"m_coulomb": {"mu": 0.02 * np.sin(t_long)},
                           "m_ostermeyer": {"mu": 0.005 * np.sin(t_short), "T_p": np.cos(t_short)}}}
-    figs = write.build_figures(dc_replace(result, example=example))
-    names = [f.name for f in figs]
-    assert {"bias_m_coulomb.png", "bias_m_ostermeyer.png", "comparison_bias.png"} <= set(names)
+    wanted = {"bias_m_coulomb.png", "bias_m_ostermeyer.png", "comparison_bias.png"}
+    items = [it for it in write._figure_items(dc_replace(result, example=example)) if it.name in wanted]
+    figs = write.draw(items)
+    assert {f.name for f in figs} == wanted
+    assert all(f.png.startswith(b"\x89PNG") for f in figs)
 
 
 def test_report_gives_p_stable_given_data_where_it_was_computed(result, tmp_path):
