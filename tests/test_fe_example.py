@@ -123,10 +123,12 @@ def test_stability_map_and_its_figure(reduced):
 
 
 def test_progress_counts_every_set_once_and_changes_no_eigenvalue(reduced):
-    sets = {"Omega": np.linspace(30.0, 90.0, 130), "mu": np.linspace(0.0, 1.0, 130)}
+    """Seven sets: the reduced model splits them over its two threads into blocks of 4 and 3
+    (of unequal size); each block is counted once, and no eigenvalue changes."""
+    sets = {"Omega": np.linspace(30.0, 90.0, 7), "mu": np.linspace(0.0, 1.0, 7)}
     done = []
     with_progress = reduced.eigenvalues(sets, progress=done.append)
-    assert sum(done) == 130 and len(done) > 1
+    assert sorted(done) == [3, 4]
     for a, b in zip(with_progress, reduced.eigenvalues(sets)):
         np.testing.assert_array_equal(a, b)
 
