@@ -922,10 +922,13 @@ def _load_data(data, columns, options: StudyOptions, stages: Stages, fits=None):
 
 
 def _operating_points(apps, models: dict, evaluators: dict, by_model: dict, choice: str, stages: Stages) -> dict:
-    """Each law's similarity (:func:`_scaling`) for the models whose law needs one, computed
+    """Each law's similarity (:func:`.operating.similarity`: the tribometer -> model scale
+    factors of its matched quantity under the operating-point ``choice``) for the models whose law needs one, computed
     with the identified laws (``by_model``: the fits' records), so in the data's own units."""
+    from .operating import similarity
+
     with stages.stage("operating point"):
-        return {n: _scaling(apps, m, evaluators[n], choice, by_model[n])
+        return {n: similarity(apps, m, evaluators[n], choice, by_model[n])
                 for n, m in models.items() if _needs_scaling(law_of(m))}
 
 
@@ -940,7 +943,7 @@ def _identify(apps, prepared: dict, options: StudyOptions, executor: Executor,
     """Per-application fits and band-grid refits of every model (one driver, chunks over
     the executor) with its ``prepared`` law (name -> :func:`.tasks.prepared_law`); laws with
     shared parameters get them from a joint fit first. ``pending``: the fits started while
-    the data were read (:func:`_fits_soon`), else None (started here)."""
+    the data were read (:func:`_load_data`), else None (started here)."""
     if pending is None:
         laws = {n: _with_shared_values(prepared[n], apps, options) for n in options.models}
         tasks = [(laws, part, tuple(options.alphas), options.fit_options)
@@ -1071,15 +1074,6 @@ def _summary(summaries, path, synthetic, procedure, apps, scales, models, option
             "cpu_timings": stages.cpu,
         },
     }
-
-
-def _scaling(apps, model, evaluator, choice: str = "median", records=None):
-    """Tribometer -> model scale factors of the law's matched quantity under the operating-point
-    ``choice`` (the law's ``[similarity]``, the mechanics' ``[operating_point]``, the fitted
-    ``records``' law; :func:`.operating.similarity`)."""
-    from .operating import similarity
-
-    return similarity(apps, model, evaluator, choice, records)
 
 
 def _example(apps, studies: dict[str, ModelStudy], opts: StudyOptions) -> dict:
