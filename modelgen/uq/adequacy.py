@@ -68,10 +68,15 @@ def _median(values) -> float:
     return float(np.median(v)) if v.size else float("nan")
 
 
+def _was_fitted(record) -> bool:
+    """Whether the law was fitted to the application (not failed by the reader or a worker first)."""
+    return bool(record.strategy) or record.status != "failed"
+
+
 def _fitted_and_rejected(records, usable: np.ndarray) -> tuple[int, int, dict]:
     """Over the applications the law was fitted to (not those the reader or a worker
     failed): (number fitted, number usable, {status: count} of the rejected ones)."""
-    fitted = [i for i, r in enumerate(records) if r.strategy or r.status != "failed"]
+    fitted = [i for i, r in enumerate(records) if _was_fitted(r)]
     n_usable = int(np.count_nonzero(usable[fitted])) if fitted else 0
     rejected: dict[str, int] = {}
     for i in fitted:
@@ -167,7 +172,7 @@ def _coverage(records, entering: np.ndarray, label: str, braking) -> tuple[bool,
     n_entering, n_all = int(np.count_nonzero(entering)), int(np.count_nonzero(braking | entering))
     if n_all and n_entering >= MIN_USABLE_SHARE * n_all:
         return True, n_entering, n_all, ""
-    before = [r.reason for r, b in zip(records, braking) if b and not (r.strategy or r.status != "failed")]
+    before = [r.reason for r, b in zip(records, braking) if b and not _was_fitted(r)]
     return False, n_entering, n_all, _coverage_sentence(label, n_entering, n_all, before, len(records) - n_all)
 
 
