@@ -296,8 +296,13 @@ def _weighted_moments(y: np.ndarray, x: np.ndarray, weight: np.ndarray, noise_co
     se = np.empty(len(x))
     for i in range(len(x)):
         M = np.einsum("j,jkl->kl", A[i], x) * weight
-        se[i] = np.sqrt(max(sum(2.0 * float(np.sum((M @ C) * (M @ C).T)) for C in noise_cov), 0.0))
+        se[i] = np.sqrt(max(sum(2.0 * _trace_of_square(M @ C) for C in noise_cov), 0.0))
     return est, se
+
+
+def _trace_of_square(A: np.ndarray) -> float:
+    """``tr(A A)`` as the sum of ``A ∘ Aᵀ`` (``A`` formed once)."""
+    return float(np.sum(A * A.T))
 
 
 def _block_variance(u: np.ndarray, G: np.ndarray, noise: np.ndarray, significance: float,
