@@ -1313,7 +1313,8 @@ class Procedure:
             from .reasons import no_usable
             from .validate import TIME_UNIT_NOTE_STARTS
 
-            notes = [n for n in self.preparation()["notes"] if n.startswith(TIME_UNIT_NOTE_STARTS)]
+            noted = _reader_notes([a.decisions() for a in self.index if a.preparation is not None])
+            notes = [n for n in noted if n.startswith(TIME_UNIT_NOTE_STARTS)]
             raise no_usable(len(self.index), [a.reason for a in self.index], source=str(self.path),
                             suffix=f"; {notes[0]}" if notes else "")
 
