@@ -193,6 +193,35 @@ def law_signs(model, parameter_names) -> tuple[tuple[int, str, bool], ...]:
                  if name in names and 0.0 in (lo, hi))
 
 
+#: why a set whose Newton-found steady state is one where the friction law's own dynamics grow is
+#: not evaluated (:func:`law_grows`)
+LAW_GROWS = ("steady state where the friction law's own dynamics grow (largest eigenvalue of the law's block of "
+             "the state matrix {value:+.3g} 1/s), while at the default parameters Newton's start is one where they "
+             "relax: Newton followed a root that is no operating point a brake stays at, and a root where the law "
+             "relaxes is not known for this set (not evaluated)")
+
+
+def law_grows(A: np.ndarray, index) -> np.ndarray:
+    """Largest real part (N,) of the eigenvalues of the friction law's own block of the
+    first-order state matrices ``A`` (N, n, n) -- the rows and columns ``index`` of the law
+    states (``d(rates)/d(states)`` at fixed motion) -- where it is beyond the block's
+    round-off (:data:`NEUTRAL_ULPS` eps times its balanced Frobenius norm), else NaN (the law
+    relaxes, is marginal, or the block is not finite)."""
+    A = np.asarray(A, dtype=np.float64)
+    out = np.full(A.shape[0], np.nan)
+    index = np.asarray(index, dtype=np.intp)
+    if not index.size or not A.shape[0]:
+        return out
+    block = np.ascontiguousarray(A[:, index[:, None], index[None, :]])
+    finite = np.flatnonzero(np.isfinite(block).all(axis=(1, 2)))
+    if finite.size:
+        largest = np.linalg.eigvals(block[finite]).real.max(axis=1)
+        tol = NEUTRAL_ULPS * np.finfo(np.float64).eps * frobenius(block[finite])
+        grows = largest > tol
+        out[finite[grows]] = largest[grows]
+    return out
+
+
 def sort_descending(lam: np.ndarray) -> np.ndarray:
     """Sort each row of complex ``lam`` (N, n) by descending real part, then imaginary part."""
     order = np.lexsort((-lam.imag, -lam.real), axis=-1)

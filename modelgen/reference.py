@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .evaluator import Evaluator, law_signs, sort_descending
+from .evaluator import LAW_GROWS, Evaluator, law_grows, law_signs, sort_descending
 from .lawsim.steady import NOT_A_ROOT, is_root_batch
 from .symbolic.numeric import vector_function
 
@@ -60,6 +60,13 @@ class ReferenceEvaluator(Evaluator):
         self._A = vector_function(list(sym.A), both)
         self._reasons = [reason for reason, _ in sym.validity]
         self._conditions = vector_function([expr for _, expr in sym.validity], both)
+        self._law_index = [list(sym.states).index(s) for s in sym.friction_states]
+        self._tracks = False            # Newton's root checked for a law that grows (GeneratedEvaluator)
+        if self._closed is None and self._law_index:
+            d = np.array([[self.defaults[name]] for name in self.parameter_names])
+            X, valid, _ = self._steady(d)
+            A = self._A(np.vstack([d, X]), 1).reshape(self.n_finite, self.n_finite, 1).transpose(2, 0, 1)
+            self._tracks = bool(valid[0] and np.isfinite(A).all() and np.isnan(law_grows(A, self._law_index)[0]))
 
     # ------------------------------------------------------------------ internals
 
@@ -80,6 +87,12 @@ class ReferenceEvaluator(Evaluator):
         for text, values in zip(self._reasons, conditions):
             failing = (reason == "") & ~(values > 0)
             reason[failing] = text
+        if self._tracks and (reason == "").any():
+            idx = np.flatnonzero(reason == "")
+            A = self._A(np.vstack([P[:, idx], X[:, idx]]), idx.size)
+            grows = law_grows(A.reshape(self.n_finite, self.n_finite, idx.size).transpose(2, 0, 1), self._law_index)
+            hit = np.isfinite(grows)
+            reason[idx[hit]] = [LAW_GROWS.format(value=v) for v in grows[hit]]
         valid = reason == ""
         X[:, ~valid] = np.nan
         return X, valid, reason.astype(str)

@@ -1,0 +1,87 @@
+"""Model and law files written from docs/model-files.md alone (ninth round): answers checked
+against independent computations (numpy/scipy written from the physics)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.linalg as sl
+
+import modelgen
+from modelgen import paths
+
+MODELS = paths.models_dir()
+BACKENDS = ("reference", "numpy", "c")
+
+TWO_ROOT_LAW = """
+[law]
+name = "tworoot"
+inputs = ["v_r"]
+coefficient = "mu"
+
+[parameters]
+alpha = { default = 5.0, unit = "1/s", description = "rate", sign = "positive" }
+mu_a = { default = 0.2, unit = "-", description = "first root" }
+mu_b = { default = 0.35, unit = "-", description = "second root" }
+
+[states.mu]
+rate = "-alpha*(mu - mu_a)*(mu - mu_b)*(1 + 0.1*tanh(mu))"
+"""
+
+
+def _two_root(folder: Path) -> Path:
+    (folder / "tworoot.toml").write_text(TWO_ROOT_LAW)
+    path = folder / "m.toml"
+    path.write_text(f'[model]\nname = "hoffmann_tworoot9"\nmechanics = "{MODELS / "hoffmann.toml"}"\n'
+                    'friction = "tworoot.toml"\n')
+    return path
+
+
+def _frozen_hoffmann(mu, law_eigenvalue, c1=0.7471, c2=0.5985, k1=17.5, k2=18.0, k=10.0, m=1.0):
+    """Independent: the Hoffmann brake at a frozen coefficient mu (the law's row decouples: its
+    rate does not depend on the motion) plus the law's own eigenvalue d(mu')/d(mu)."""
+    K = np.array([[k1 + k / 2, -k / 2 + mu * k2], [-k / 2, k2 + k / 2]])
+    A = np.block([[np.zeros((2, 2)), np.eye(2)], [-K / m, -np.diag([c1, c2]) / m]])
+    return np.concatenate([sl.eigvals(A), [law_eigenvalue]])
+
+
+def _law_slope(mu, mu_a, mu_b=0.35, alpha=5.0):
+    """d/dmu of -alpha (mu - mu_a)(mu - mu_b)(1 + tanh(mu)/10) at a root (mu = mu_a or mu_b)."""
+    other = mu_b if mu == mu_a else mu_a
+    return -alpha * (mu - other) * (1 + 0.1 * np.tanh(mu))
+
+
+def test_a_newton_root_where_the_law_grows_is_not_read_as_squeal(tmp_path):
+    """No closed form (Newton per set, started at the defaults' root mu = 0.35, where the law
+    relaxes). With mu_a = 0.38, 0.5 or 0.6 the roots swap their roles: Newton still converges
+    to 0.35, now a root where the law grows on its own (+0.155, +0.775, +1.29 1/s), and every
+    evaluator called the brake unstable with exactly that max Re -- the law's own growth, not
+    the brake's. At the root where the law relaxes, mu = mu_a, the brake is stable at 0.38
+    (-0.0175 1/s, below the damped boundary 0.3916) and flutters at +0.132 / +0.226 1/s at 0.5 /
+    0.6. Such a set is now invalid with the reason, NaN, not stable; sets whose root relaxes
+    are unchanged (frozen-coefficient eigenvalues, numpy)."""
+    model = modelgen.load_model(_two_root(tmp_path))
+    assert model.symbolic.equilibrium is None
+    swapped = (0.38, 0.5, 0.6)
+    sets = {"mu_a": [0.2, 0.3, *swapped]}
+    relaxing = [_frozen_hoffmann(0.35, _law_slope(0.35, a)).real.max() for a in (0.2, 0.3)]
+    growing = [_law_slope(0.35, a) for a in swapped]
+    assert max(relaxing) < 0 and min(growing) > 0.15
+    # the root where the law relaxes: a verdict of its own (stable at 0.38), not the law's growth
+    truth = [_frozen_hoffmann(a, _law_slope(a, a)).real.max() for a in swapped]
+    assert truth[0] == pytest.approx(-0.01747, abs=1e-5) and truth[1] == pytest.approx(0.13193, abs=1e-5)
+    n = len(swapped)
+    for backend in BACKENDS:
+        ev = model.evaluator(backend)
+        values = ev.max_real(sets)
+        assert values[:2] == pytest.approx(relaxing, abs=1e-10), backend
+        assert np.isnan(values[2:]).all(), (backend, values)
+        assert ev.is_stable(sets).tolist() == [True, True] + [False] * n, backend
+        assert np.isnan(ev.eigenvalues(sets)[2:]).all(), backend
+        valid, reason = ev.validity(sets)
+        assert valid.tolist() == [True, True] + [False] * n, backend
+        for text, slope in zip(reason[2:], growing):
+            assert "friction law's own dynamics grow" in text and f"{slope:+.3g} 1/s" in text, (backend, text)
+        assert ev.equilibrium(sets)["mu"][:2] == pytest.approx([0.35, 0.35], rel=1e-12), backend
