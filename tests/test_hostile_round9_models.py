@@ -85,3 +85,70 @@ def test_a_newton_root_where_the_law_grows_is_not_read_as_squeal(tmp_path):
         for text, slope in zip(reason[2:], growing):
             assert "friction law's own dynamics grow" in text and f"{slope:+.3g} 1/s" in text, (backend, text)
         assert ev.equilibrium(sets)["mu"][:2] == pytest.approx([0.35, 0.35], rel=1e-12), backend
+
+
+def _hoffmann_with_condition(folder: Path, condition: str) -> Path:
+    text = (MODELS / "hoffmann.toml").read_text().replace('name = "hoffmann"', 'name = "hoffmann_ge"')
+    text += f'\n[[validity]]\ncondition = "{condition}"\nreason = "negative tangential damping"\n'
+    (folder / "hoffmann_ge.toml").write_text(text)
+    path = folder / "m.toml"
+    path.write_text('[model]\nname = "hoffmann_ge_coulomb"\nmechanics = "hoffmann_ge.toml"\n'
+                    'friction = "coulomb.toml"\n')
+    return path
+
+
+def test_a_condition_with_ge_keeps_its_boundary_valid(tmp_path):
+    """``c1 >= 0`` was read as ``c1 > 0``: the undamped brake (c1 = c2 = 0, mu = 0.2, below its
+    flutter boundary ((k1 - k2)^2 + k^2)/(2 k k2) = 0.2785) was invalid, 'negative tangential
+    damping', though its condition holds. It is valid now, marginal (purely imaginary
+    eigenvalues, scipy) and counted stable; c1 = -0.1 still breaks the condition."""
+    model = modelgen.load_model(_hoffmann_with_condition(tmp_path, "c1 >= 0"))
+    sets = {"c1": [0.0, 0.5, -0.1], "c2": [0.0, 0.5, 0.5], "mu": [0.2, 0.2, 0.2]}
+    undamped = _frozen_hoffmann(0.2, -1.0, c1=0.0, c2=0.0)[:4]
+    assert np.abs(undamped.real).max() < 1e-12
+    damped = _frozen_hoffmann(0.2, -1.0, c1=0.5, c2=0.5)[:4].real.max()
+    for backend in BACKENDS:
+        ev = model.evaluator(backend)
+        valid, reason = ev.validity(sets)
+        assert valid.tolist() == [True, True, False], (backend, reason)
+        assert reason[2] == "negative tangential damping", backend
+        values = ev.max_real(sets)
+        assert -1e-11 < values[0] < 0 and values[1] == pytest.approx(damped, abs=1e-12), (backend, values)
+        assert "marginal" in ev.neutral(sets, values)[0], backend
+        assert ev.is_stable(sets).tolist() == [True, True, False], backend
+    model = modelgen.load_model(_hoffmann_with_condition(tmp_path, "0 <= c1"))
+    assert model.evaluator("reference").validity(sets)[0].tolist() == [True, True, False]
+
+
+def test_an_admissible_condition_with_ge_keeps_its_boundary_inside(tmp_path):
+    """``[[admissible.conditions]] mu_k >= 0``: mu_k = 0 was 'negative kinetic friction'."""
+    from modelgen.identify import admissible
+
+    text = (MODELS / "stribeck.toml").read_text().replace('name = "stribeck"', 'name = "stribeck_ge"')
+    text = text.replace("bounds = { mu_s = [0.0, inf], mu_k = [0.0, inf], v_s = [0.0, inf] }",
+                        'bounds = { v_s = [0.0, inf] }\n\n[[admissible.conditions]]\ncondition = "mu_k >= 0"\n'
+                        'reason = "negative kinetic friction"')
+    assert "mu_k >= 0" in text
+    (tmp_path / "stribeck_ge.toml").write_text(text)
+    path = tmp_path / "m.toml"
+    path.write_text('[model]\nname = "hoffmann_stribeck_ge"\nmechanics = "hoffmann.toml"\n'
+                    'friction = "stribeck_ge.toml"\n')
+    law = modelgen.load_model(path).symbolic.friction_law
+    assert admissible.outside(law, {"mu_k": [0.0, 0.1, -0.1]}) == ["", "", "negative kinetic friction"]
+
+
+def test_an_unknown_key_of_a_state_lists_pause_among_the_allowed(tmp_path, capsys):
+    """``[states.mu] initial = 0.3`` was refused listing 'description, rate, unit': the
+    documented ``pause`` key was missing from the list."""
+    from modelgen.cli import main
+
+    law = (MODELS / "ratestate.toml").read_text().replace('name = "ratestate"', 'name = "ratestate_typo"')
+    law = law.replace("[states.theta]\n", "[states.theta]\ninitial = 0.3\n")
+    assert "initial = 0.3" in law
+    (tmp_path / "law.toml").write_text(law)
+    path = tmp_path / "m.toml"
+    path.write_text('[model]\nname = "hoffmann_typo"\nmechanics = "hoffmann.toml"\nfriction = "law.toml"\n')
+    assert main(["docs", str(path), "--out", str(tmp_path / "d")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "law.toml" in err and "'states.theta.initial'" in err, err
+    assert "allowed here: description, pause, rate, unit" in err, err

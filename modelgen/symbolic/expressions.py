@@ -547,8 +547,11 @@ def parse(text, *, source: str, key: str, names: Container[str], coordinates: Co
 def parse_condition(text, *, source: str, key: str, names: Container[str], coordinates: Container[str] = ()):
     """Parse ``"lhs > rhs"`` (or ``<``, ``>=``, ``<=``) into a tree that is positive iff it holds.
 
-    ``a > b`` and ``a >= b`` give ``a - b``; ``a < b`` and ``a <= b`` give ``b - a``
-    (the boundary itself counts as invalid in both cases).
+    ``a > b`` gives ``a - b`` and ``a < b`` gives ``b - a`` (every consumer tests
+    ``tree > 0``: the boundary itself is invalid). ``a >= b`` gives ``1 + sign(a - b)`` (0 below
+    the boundary, 1 on it, 2 above; NaN where ``a - b`` is), ``a <= b`` gives ``1 + sign(b - a)``:
+    the boundary is valid. (Both used to be read as the strict comparison: ``c1 >= 0`` called the
+    undamped set ``c1 = 0`` invalid.)
     """
     node, text = _syntax(text, source, key)
     if not (isinstance(node, ast.Compare) and len(node.ops) == 1 and type(node.ops[0]) in _COMPARE):
@@ -557,7 +560,11 @@ def parse_condition(text, *, source: str, key: str, names: Container[str], coord
     try:
         left, right = walker.walk(node.left), walker.walk(node.comparators[0])
         greater = isinstance(node.ops[0], (ast.Gt, ast.GtE))
-        return walker.build.add([(1, left), (-1, right)] if greater else [(1, right), (-1, left)], node)
+        margin = walker.build.add([(1, left), (-1, right)] if greater else [(1, right), (-1, left)], node)
+        if isinstance(node.ops[0], (ast.Gt, ast.Lt)):
+            return margin
+        one = _Number(Fraction(1), True).tree()
+        return walker.build.add([(1, one), (1, walker.build.call("sign", (margin,), node))], node)
     except _Refuse as refusal:
         raise _error(source, key, text, refusal.what, refusal.node) from None
 

@@ -692,6 +692,8 @@ def read_law(path: Path) -> LawSpec:
     for sname, entry in state_table.items():
         where = f"states.{sname}"
         pause = "frozen"
+        if isinstance(entry, dict):
+            file.unknown_keys(entry, {"rate", "unit", "description", "pause"}, where)
         if isinstance(entry, dict) and "pause" in entry:
             entry = {k: v for k, v in entry.items() if k != "pause"}
             pause = state_table[sname]["pause"]
