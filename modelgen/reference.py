@@ -78,6 +78,12 @@ class ReferenceEvaluator(Evaluator):
             X = self._closed(P, n)
         else:
             X, converged, root = self._newton(P)
+            for i in np.flatnonzero(~(converged & root)):     # continued from the defaults
+                found = self._continued(P[:, i:i + 1])
+                if found is not None:
+                    converged[i] = True
+                    if found[1]:
+                        X[:, i], root[i] = found[0][:, 0], True
             reason[~converged] = "steady state not found (Newton did not converge)"
             reason[converged & ~root & (reason == "")] = NOT_A_ROOT
             X[:, converged & ~root] = np.nan
@@ -97,9 +103,34 @@ class ReferenceEvaluator(Evaluator):
         X[:, ~valid] = np.nan
         return X, valid, reason.astype(str)
 
-    def _newton(self, P: np.ndarray):
+    def _continued(self, Q: np.ndarray):
+        """``(X, root)`` of the one set ``Q`` (n_params, 1) by continuation from the default
+        parameters, as the generated evaluators' ``continued``: Newton from the previous root
+        along the path from the defaults to ``Q`` (geometric for a parameter whose default and
+        value have the same sign, else linear), in steps of at most 1/4, halved where Newton
+        fails (down to 1/1024; at most 64 steps); None where it does not get there."""
+        d = np.array([[self.defaults[name]] for name in self.parameter_names])
+        same = d * Q > 0
+
+        def at(t):
+            return np.where(same, np.abs(d) ** (1.0 - t) * np.abs(Q) ** t * np.sign(Q), d + t * (Q - d))
+        X, ok, root = self._newton(d)
+        t, dt = 0.0, 0.125
+        for _ in range(64):
+            if not ok[0] or t == 1.0:
+                break
+            u = min(t + dt, 1.0)
+            trial, ok, root = self._newton(at(u), X.copy())
+            if ok[0]:
+                t, X, dt = u, trial, min(2.0 * dt, 0.25)
+            else:
+                dt = (u - t) / 2.0
+                ok = np.array([dt >= 1.0 / 1024])
+        return (X, bool(root[0])) if ok[0] and t == 1.0 else None
+
+    def _newton(self, P: np.ndarray, X: np.ndarray | None = None):
         n, k = P.shape[1], self._n_mad
-        X = self._guess(P, n)
+        X = self._guess(P, n) if X is None else X
         norm = lambda R: np.max(np.abs(R), axis=0)  # noqa: E731
         R = self._residual(np.vstack([P, X]), n)
         scale = 1.0 + np.max(np.abs(P), axis=0)

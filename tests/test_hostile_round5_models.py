@@ -55,20 +55,21 @@ def test_a_set_whose_newton_stops_on_a_flat_rate_is_invalid_not_a_verdict(tmp_pa
     """The rate decays like exp(-kk (mu - mu0)^2) away from its root: at mu0 = 1.5, kk = 30
     Newton (started at the defaults' steady state, mu = 0.308) sees a residual of 1e-19 at a
     point 1.19 from the root. The reference evaluator used to accept that point as the steady
-    state (max Re 5e-17: a verdict at a point that is not an equilibrium); every evaluator now
-    says the set is invalid and why, and the root at the defaults is unchanged."""
+    state (max Re 5e-17: a verdict at a point that is not an equilibrium); then every evaluator
+    said the set is invalid (not a root). Such a set is now continued from the defaults (Newton
+    along the path to it) and reaches the root itself: mu = mu0 + 0.02 ln(F_n/F_ref), and max Re
+    +0.74299 1/s (an own linearisation: scipy root of the residual, sympy Jacobian of the
+    physics). The root at the defaults is unchanged."""
     model = modelgen.load_model(_composed(tmp_path, GAUSS_LAW))
     p = {"mu0": np.array([0.3, 1.5]), "kk": np.array([0.1, 30.0])}
     for backend in BACKENDS:
         ev = model.evaluator(backend)
         valid, reason = ev.validity(p)
-        assert valid.tolist() == [True, False], backend
-        assert reason[1] != "", backend
+        assert valid.tolist() == [True, True], (backend, reason)
         eq = ev.equilibrium(p)
-        F_n = -18.0 * eq["x2"][0]                    # F_n = -k2 x2, k2 = 18 N/m
-        assert eq["mu"][0] == pytest.approx(0.3 + 0.02 * np.log(F_n / 5.0), abs=1e-10)
-        assert np.isnan(ev.max_real(p)[1]), backend
-    assert NOT_A_ROOT in model.evaluator("reference").validity(p)[1][1]
+        F_n = -18.0 * eq["x2"]                       # F_n = -k2 x2, k2 = 18 N/m
+        assert eq["mu"] == pytest.approx(p["mu0"] + 0.02 * np.log(F_n / 5.0), abs=1e-10), backend
+        assert ev.max_real(p) == pytest.approx([-0.1511636493, 0.7429930815], abs=1e-9), backend
 
 
 TWO_STATE_LAW = """

@@ -152,3 +152,63 @@ def test_an_unknown_key_of_a_state_lists_pause_among_the_allowed(tmp_path, capsy
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "law.toml" in err and "'states.theta.initial'" in err, err
     assert "allowed here: description, pause, rate, unit" in err, err
+
+
+SLIP_LAW = """
+[law]
+name = "sliplaw"
+inputs = ["v_r"]
+coefficient = "mu0 + A*log(v_r/v0) + B*log(v0*theta/Dc)"
+
+[parameters]
+mu0 = { default = 0.4, unit = "-", description = "friction at steady sliding at v0" }
+A = { default = 0.01, unit = "-", description = "direct effect" }
+B = { default = 0.015, unit = "-", description = "evolution effect" }
+v0 = { default = 1.0, unit = "m/s", description = "reference speed" }
+Dc = { default = 0.02, unit = "m", description = "critical slip distance" }
+
+[states.theta]
+rate = "-v_r*theta/Dc*log(v_r*theta/Dc)"
+"""
+
+
+def _slip_law_hoffmann(Dc, mu0=0.4, A=0.01, B=0.015, v0=1.0, m=1.0, k1=17.5, k2=18.0, k=10.0, c1=0.7471,
+                       c2=0.5985, v=1.0, g=9.81):
+    """Independent max Re: the Hoffmann brake with the slip law, linearised by hand. Steady
+    state theta = Dc/v (ln(v theta/Dc) = 0), mu = mu0 + A ln(v/v0) + B ln(v0/v); friction
+    force mu*F_n with F_n = -k2 x2; d(mu)/d(x1') = -A/v, d(mu)/d(theta) = B/theta; the rate
+    -s ln(s), s = v_r theta/Dc, has d/d(theta) = -v/Dc and d/d(x1') = theta/Dc at s = 1."""
+    theta = Dc / v
+    mu = mu0 + A * np.log(v / v0) + B * np.log(v0 * theta / Dc)
+    K11, K22, K12 = k1 + k / 2, k2 + k / 2, -k / 2
+    x1, x2 = np.linalg.solve([[K11, K12 + mu * k2], [K12, K22]], [0.0, -m * g])
+    Fn = -k2 * x2
+    A_ = np.zeros((5, 5))
+    A_[0, 2] = A_[1, 3] = 1.0
+    A_[2] = [-K11 / m, (-K12 - mu * k2) / m, (-c1 - Fn * A / v) / m, 0.0, Fn * B / theta / m]
+    A_[3] = [-K12 / m, -K22 / m, 0.0, -c2 / m, 0.0]
+    A_[4] = [0.0, 0.0, theta / Dc, 0.0, -v / Dc]
+    return np.linalg.eigvals(A_).real.max(), theta
+
+
+def test_newton_far_from_the_defaults_is_continued_from_them(tmp_path):
+    """The slip law (no closed form) at Dc = 10x, 100x ... its default 0.02: Newton started at
+    the defaults' theta = 0.02 left the domain of the logarithm and every evaluator said
+    'steady state not found (Newton did not converge)' for Dc = 0.2, 2, 20, 200 (NaN). Sets
+    where Newton fails are now continued from the defaults (Newton along the path to the set):
+    theta = Dc, and max Re that of the hand linearisation (stable from Dc = 2 on: -0.00407)."""
+    (tmp_path / "sliplaw.toml").write_text(SLIP_LAW)
+    path = tmp_path / "m.toml"
+    path.write_text(f'[model]\nname = "hoffmann_sliplaw"\nmechanics = "{MODELS / "hoffmann.toml"}"\n'
+                    'friction = "sliplaw.toml"\n')
+    model = modelgen.load_model(path)
+    assert model.symbolic.equilibrium is None
+    dcs = [0.02, 0.002, 0.05, 0.2, 2.0, 20.0, 200.0]
+    expected = [_slip_law_hoffmann(dc) for dc in dcs]
+    assert expected[3][0] > 0 > expected[4][0]          # the verdict turns between Dc = 0.2 and 2
+    for backend in BACKENDS:
+        ev = model.evaluator(backend)
+        values = ev.max_real({"Dc": dcs})
+        assert values == pytest.approx([e for e, _ in expected], rel=1e-8, abs=1e-12), (backend, values)
+        assert ev.equilibrium({"Dc": dcs})["theta"] == pytest.approx([t for _, t in expected], rel=1e-10)
+        assert ev.is_stable({"Dc": dcs}).tolist() == [e < 0 for e, _ in expected], backend
