@@ -212,3 +212,73 @@ def test_newton_far_from_the_defaults_is_continued_from_them(tmp_path):
         assert values == pytest.approx([e for e, _ in expected], rel=1e-8, abs=1e-12), (backend, values)
         assert ev.equilibrium({"Dc": dcs})["theta"] == pytest.approx([t for _, t in expected], rel=1e-10)
         assert ev.is_stable({"Dc": dcs}).tolist() == [e < 0 for e, _ in expected], backend
+
+
+TWO_ROOT_UNMEASURED = """
+[law]
+name = "twocas"
+inputs = ["v_r"]
+coefficient = "mu0 + c*z"
+
+[parameters]
+mu0 = { default = 0.3, unit = "-", description = "level" }
+c = { default = 0.05, unit = "-", description = "state effect" }
+a = { default = 2.0, unit = "1/s", description = "rate" }
+z1 = { default = 0.2, unit = "-", description = "first root per speed" }
+z2 = { default = 3.0, unit = "-", description = "second root per speed" }
+
+[states.z]
+rate = "RATE"
+
+[measured]
+v_r = "velocity"
+coefficient = "mu"
+
+[fit]
+initial_state = { z = "steady" }
+"""
+
+
+def _unmeasured_law(folder: Path, rate: str, z2: float = 3.0):
+    text = TWO_ROOT_UNMEASURED.replace("RATE", rate).replace("z2 = { default = 3.0", f"z2 = {{ default = {z2}")
+    (folder / "twocas.toml").write_text(text)
+    path = folder / "m.toml"
+    path.write_text(f'[model]\nname = "hoffmann_twocas"\nmechanics = "{MODELS / "hoffmann.toml"}"\n'
+                    'friction = "twocas.toml"\n')
+    return modelgen.load_model(path).symbolic.friction_law
+
+
+def test_the_fits_steady_start_is_the_root_where_the_law_relaxes(tmp_path):
+    """``[fit] initial_state = {z = "steady"}`` with z' = -a (z - z1 v_r)(z - z2 v_r): sympy
+    gives both roots and the fits' casadi start took the rootfinder's from z = 1, i.e. z1 v_r
+    = 0.2 at v_r = 1 (where the law grows, d z'/dz = +a (z2 - z1) v_r = +5.6 1/s) but z2 v_r =
+    1.5 at v_r = 0.5: each application began on whichever root lay nearer 1. The start is now
+    the root where the law relaxes (z2 v_r for a > 0, z1 v_r for a < 0), as simulate's start
+    and the brake model's steady state are."""
+    from modelgen.identify import casadi_law
+
+    law = _unmeasured_law(tmp_path, "-a*(z - z1*v_r)*(z - z2*v_r)")
+    fits = casadi_law.compiled(law, measured_states=(), free_states=())
+    for v in (1.0, 0.5, 2.0):
+        for a in (2.0, -2.0):
+            z = fits.initial_state([0.3, 0.05, a, 0.2, 3.0], [], [], [v])
+            relaxing = 3.0 * v if a > 0 else 0.2 * v       # -a (z - z1 v)(z - z2 v): slope -a (z - other root)
+            assert z == pytest.approx([relaxing], rel=1e-12), (v, a, z)
+    sim = modelgen.simulate_law(tmp_path / "twocas.toml", {"time": np.array([0.0, 1.0]), "v_r": np.array([1.0, 1.0])})
+    assert sim["z"][0] == pytest.approx(3.0, rel=1e-10)
+
+
+def test_the_fits_steady_start_is_nan_where_the_rootfinder_stops_on_a_tail(tmp_path):
+    """No closed form (tanh): casadi's rootfinder (from z = 1, error_on_fail off) stopped on the
+    flat tail of z' = -a (z + tanh(z)/2 - z2 v_r)/(1 + (z - z2 v_r)^4), at z = -13158 for z2 = 5
+    (the root is 4.5001, brentq), and the fits started there. Such a point is no steady state
+    (its full Newton step is not small): the start is NaN now; near the root it is the root."""
+    from scipy.optimize import brentq
+
+    from modelgen.identify import casadi_law
+
+    law = _unmeasured_law(tmp_path, "-a*(z + 0.5*tanh(z) - z2*v_r)/(1 + (z - z2*v_r)**4) + 0*z1", z2=1.2)
+    fits = casadi_law.compiled(law, measured_states=(), free_states=())
+    root = brentq(lambda x: x + 0.5 * np.tanh(x) - 1.2, -10, 10)
+    assert fits.initial_state([0.3, 0.05, 2.0, 0.2, 1.2], [], [], [1.0]) == pytest.approx([root], rel=1e-10)
+    assert np.isnan(fits.initial_state([0.3, 0.05, 2.0, 0.2, 5.0], [], [], [1.0])).all()

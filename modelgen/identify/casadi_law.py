@@ -31,6 +31,7 @@ import numpy as np
 import sympy as sp
 
 from ..lawsim import hold as _hold
+from ..lawsim.steady import ROOT_STEP_TOLERANCE
 
 #: the input convention of the fits' simulations (shared with the generator)
 INPUT_HOLD = _hold.DEFAULT
@@ -137,8 +138,10 @@ class CasadiLaw:
             solutions = []
         sub = dict(table)
         sub.update({s: known[s.name] for s in law.states if s.name in known})
-        if len(solutions) == 1 and set(solutions[0]) == set(unknown):
-            return {s.name: to_casadi(solutions[0][s], sub) for s in unknown}
+        if solutions and all(set(solution) == set(unknown) for solution in solutions):
+            candidates = [[to_casadi(solution[s], sub) for s in unknown] for solution in solutions]
+            chosen = _relaxing_choice(candidates, sp.Matrix(rows).jacobian(unknown), unknown, sub)
+            return dict(zip([s.name for s in unknown], chosen))
         w = ca.SX.sym("w", len(unknown))
         sub.update(dict(zip(unknown, ca.vertsplit(w))))
         residual = ca.vertcat(*[to_casadi(r, sub) for r in rows])
@@ -147,6 +150,12 @@ class CasadiLaw:
         solver = ca.rootfinder("steady", "newton", g, {"error_on_fail": False})
         guess = ca.DM.ones(len(unknown))
         solved = solver(guess, others)
+        # error_on_fail=False returns where Newton stopped: it is a steady state only where the
+        # full Newton step there vanishes (a root, not an asymptote: modelgen.lawsim.steady's rule)
+        step = ca.solve(ca.jacobian(residual, w), residual)
+        step = ca.Function("step", [w, others], [step])(solved, others)
+        root = ca.norm_inf(step) <= ROOT_STEP_TOLERANCE * (1 + ca.norm_inf(solved))
+        solved = ca.if_else(root, solved, ca.DM.nan(len(unknown)))
         return dict(zip([s.name for s in unknown], ca.vertsplit(solved)))
 
     def initial_state(self, p, z, xm, u0) -> np.ndarray:
@@ -238,6 +247,43 @@ class CasadiLaw:
 
 #: node offsets of the window-mean quadrature (:meth:`CasadiLaw.residual_function` ``means``)
 STENCIL = (-2, -1, 0, 1, 2)
+
+
+def _relaxing_choice(candidates: list, jacobian: sp.Matrix, unknown: list, sub: dict) -> list:
+    """Of several closed-form steady states (each a list of casadi values of ``unknown``),
+    the first finite one where the law's own dynamics relax (``jacobian`` = d(rates)/d(unknown)
+    with every eigenvalue's real part negative: one state ``J < 0``, two ``tr J < 0 < det J``;
+    more states are not ranked), else the first finite one, else the first: the root
+    :func:`modelgen.lawsim.steady.steady_state` and the model derivation start from
+    (``-a*(z - 0.2)*(z - 3)``: 3, where the rootfinder's order gave 0.2, a root the law leaves)."""
+    def finite(values):
+        return _all([v == v for v in values] + [ca.fabs(v) < np.inf for v in values])
+
+    def relaxes(values):
+        at = dict(sub)
+        at.update(zip(unknown, values))
+        J = [[to_casadi(jacobian[i, j], at) for j in range(len(unknown))] for i in range(len(unknown))]
+        if len(unknown) == 1:
+            return J[0][0] < 0
+        if len(unknown) == 2:
+            return ca.logic_and(J[0][0] + J[1][1] < 0, J[0][0] * J[1][1] - J[0][1] * J[1][0] > 0)
+        return ca.SX(0)
+
+    chosen = candidates[0]
+    if len(candidates) == 1:
+        return chosen
+    for test in (finite, lambda values: ca.logic_and(finite(values), relaxes(values))):
+        for values in reversed(candidates):
+            ok = test(values)
+            chosen = [ca.if_else(ok, v, c) for v, c in zip(values, chosen)]
+    return chosen
+
+
+def _all(conditions: list):
+    out = conditions[0]
+    for c in conditions[1:]:
+        out = ca.logic_and(out, c)
+    return out
 
 
 def stencil_matrix(G: np.ndarray, usable: np.ndarray):
