@@ -51,6 +51,7 @@ mu = "mu"
 """
 
 
+@pytest.mark.slow
 def test_a_set_whose_newton_stops_on_a_flat_rate_is_invalid_not_a_verdict(tmp_path):
     """The rate decays like exp(-kk (mu - mu0)^2) away from its root: at mu0 = 1.5, kk = 30
     Newton (started at the defaults' steady state, mu = 0.308) sees a residual of 1e-19 at a

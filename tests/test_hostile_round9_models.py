@@ -53,6 +53,7 @@ def _law_slope(mu, mu_a, mu_b=0.35, alpha=5.0):
     return -alpha * (mu - other) * (1 + 0.1 * np.tanh(mu))
 
 
+@pytest.mark.slow
 def test_a_newton_root_where_the_law_grows_is_not_read_as_squeal(tmp_path):
     """No closed form (Newton per set, started at the defaults' root mu = 0.35, where the law
     relaxes). With mu_a = 0.38, 0.5 or 0.6 the roots swap their roles: Newton still converges
@@ -191,6 +192,7 @@ def _slip_law_hoffmann(Dc, mu0=0.4, A=0.01, B=0.015, v0=1.0, m=1.0, k1=17.5, k2=
     return np.linalg.eigvals(A_).real.max(), theta
 
 
+@pytest.mark.slow
 def test_newton_far_from_the_defaults_is_continued_from_them(tmp_path):
     """The slip law (no closed form) at Dc = 10x, 100x ... its default 0.02: Newton started at
     the defaults' theta = 0.02 left the domain of the logarithm and every evaluator said
