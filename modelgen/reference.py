@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .evaluator import Evaluator, law_signs, sort_descending
+from .evaluator import LAW_GROWS, Evaluator, law_grows, law_signs, sort_descending
 from .lawsim.steady import NOT_A_ROOT, is_root_batch
 from .symbolic.numeric import vector_function
 
@@ -60,6 +60,13 @@ class ReferenceEvaluator(Evaluator):
         self._A = vector_function(list(sym.A), both)
         self._reasons = [reason for reason, _ in sym.validity]
         self._conditions = vector_function([expr for _, expr in sym.validity], both)
+        self._law_index = [list(sym.states).index(s) for s in sym.friction_states]
+        self._tracks = False            # Newton's root checked for a law that grows (GeneratedEvaluator)
+        if self._closed is None and self._law_index:
+            d = np.array([[self.defaults[name]] for name in self.parameter_names])
+            X, valid, _ = self._steady(d)
+            A = self._A(np.vstack([d, X]), 1).reshape(self.n_finite, self.n_finite, 1).transpose(2, 0, 1)
+            self._tracks = bool(valid[0] and np.isfinite(A).all() and np.isnan(law_grows(A, self._law_index)[0]))
 
     # ------------------------------------------------------------------ internals
 
@@ -71,6 +78,12 @@ class ReferenceEvaluator(Evaluator):
             X = self._closed(P, n)
         else:
             X, converged, root = self._newton(P)
+            for i in np.flatnonzero(~(converged & root)):     # continued from the defaults
+                found = self._continued(P[:, i:i + 1])
+                if found is not None:
+                    converged[i] = True
+                    if found[1]:
+                        X[:, i], root[i] = found[0][:, 0], True
             reason[~converged] = "steady state not found (Newton did not converge)"
             reason[converged & ~root & (reason == "")] = NOT_A_ROOT
             X[:, converged & ~root] = np.nan
@@ -80,13 +93,44 @@ class ReferenceEvaluator(Evaluator):
         for text, values in zip(self._reasons, conditions):
             failing = (reason == "") & ~(values > 0)
             reason[failing] = text
+        if self._tracks and (reason == "").any():
+            idx = np.flatnonzero(reason == "")
+            A = self._A(np.vstack([P[:, idx], X[:, idx]]), idx.size)
+            grows = law_grows(A.reshape(self.n_finite, self.n_finite, idx.size).transpose(2, 0, 1), self._law_index)
+            hit = np.isfinite(grows)
+            reason[idx[hit]] = [LAW_GROWS.format(value=v) for v in grows[hit]]
         valid = reason == ""
         X[:, ~valid] = np.nan
         return X, valid, reason.astype(str)
 
-    def _newton(self, P: np.ndarray):
+    def _continued(self, Q: np.ndarray):
+        """``(X, root)`` of the one set ``Q`` (n_params, 1) by continuation from the default
+        parameters, as the generated evaluators' ``continued``: Newton from the previous root
+        along the path from the defaults to ``Q`` (geometric for a parameter whose default and
+        value have the same sign, else linear), in steps of at most 1/4, halved where Newton
+        fails (down to 1/1024; at most 64 steps); None where it does not get there."""
+        d = np.array([[self.defaults[name]] for name in self.parameter_names])
+        same = d * Q > 0
+
+        def at(t):
+            return np.where(same, np.abs(d) ** (1.0 - t) * np.abs(Q) ** t * np.sign(Q), d + t * (Q - d))
+        X, ok, root = self._newton(d)
+        t, dt = 0.0, 0.125
+        for _ in range(64):
+            if not ok[0] or t == 1.0:
+                break
+            u = min(t + dt, 1.0)
+            trial, ok, root = self._newton(at(u), X.copy())
+            if ok[0]:
+                t, X, dt = u, trial, min(2.0 * dt, 0.25)
+            else:
+                dt = (u - t) / 2.0
+                ok = np.array([dt >= 1.0 / 1024])
+        return (X, bool(root[0])) if ok[0] and t == 1.0 else None
+
+    def _newton(self, P: np.ndarray, X: np.ndarray | None = None):
         n, k = P.shape[1], self._n_mad
-        X = self._guess(P, n)
+        X = self._guess(P, n) if X is None else X
         norm = lambda R: np.max(np.abs(R), axis=0)  # noqa: E731
         R = self._residual(np.vstack([P, X]), n)
         scale = 1.0 + np.max(np.abs(P), axis=0)
