@@ -20,7 +20,7 @@ from pathlib import Path
 #: provenance entries that differ between runs of the same numbers
 RUN_ENTRIES = ("timings", "cpu_timings", "executor")
 #: entries naming the procedure file (``--ignore-data-path``)
-DATA_PATH_ENTRIES = (("data", "path"), ("data", "sha256"), ("data", "info", "path"))
+DATA_PATH_ENTRIES = (("data", "path"), ("data", "name"), ("data", "sha256"), ("data", "info", "path"))
 
 
 def _summary(folder: Path, ignore_data_path: bool) -> dict:
