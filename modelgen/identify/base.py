@@ -54,6 +54,10 @@ class FitOptions:
     slow_misfit: the least-squares fits' covariances count the procedure's slow misfit,
         estimated from its own fits (:mod:`.slow_misfit`; ``--no-slow-misfit``: the noise's
         alone).
+    residual_diagnostics: the equation-error regressions' ``correlation_time_<state>``
+        diagnostics (the residuals' integrated autocorrelation time, two FFTs per rate;
+        nothing else reads them). The study's fit tasks turn them off: its records keep no
+        diagnostics but the adequacy statistics (:func:`modelgen.uq.tasks.fit_chunk`).
     """
 
     alpha_mu: float = 0.003
@@ -72,6 +76,7 @@ class FitOptions:
     tvr_tol: float = 1e-3
     average_step: float | None = None
     slow_misfit: bool = True
+    residual_diagnostics: bool = True
 
     def __post_init__(self):
         if self.average_step is not None:

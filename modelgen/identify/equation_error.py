@@ -155,10 +155,11 @@ class BatchRefit:
         return out
 
 
-def _regress(theta: np.ndarray, target: np.ndarray, rows: slice, rcond: float):
+def _regress(theta: np.ndarray, target: np.ndarray, rows: slice, rcond: float, correlation: bool = True):
     """Least squares of one rate on its library matrix ``theta`` (n, k): coefficients (k,),
     the regression (library rows (m, k), residuals (m,)) for the joint covariance, indices
-    of terms in exactly-degenerate directions, diagnostics."""
+    of terms in exactly-degenerate directions, diagnostics (``correlation``: with the
+    residuals' correlation time, :func:`.gauss_newton.correlation_time`)."""
     Theta = theta[rows]
     y = target[rows]
     xi, s, Vt, good = _solve(Theta, y, rcond)
@@ -166,14 +167,14 @@ def _regress(theta: np.ndarray, target: np.ndarray, rows: slice, rcond: float):
     for i in np.nonzero(~good)[0]:
         flagged |= set(np.nonzero(np.abs(Vt[i]) > 0.1)[0].tolist())
     resid = y - Theta @ xi
-    tau = correlation_time(resid)
     ss = float(np.sum((y - y.mean()) ** 2))
     diag = {
         "condition": float(s[0] / s[-1]) if s[-1] > 0 else float("inf"),
         "r2": float(1.0 - resid @ resid / ss) if ss > 0 else float("nan"),
         "rmse": float(np.sqrt(np.mean(resid**2))),
-        "correlation_time": tau,
     }
+    if correlation:
+        diag["correlation_time"] = correlation_time(resid)
     return xi, (Theta, resid), flagged, diag
 
 
@@ -423,7 +424,8 @@ class EquationError(Estimator):
         thetas = [lib.evaluate(fitted_values, j) for j in range(len(lib.states))]
         coefs, regressions, flagged, unexplained, conditions = [], [], [], [], []
         for j, state in enumerate(lib.states):
-            xi, regression, bad, d = _regress(thetas[j], fitted_derivs[state], rows, opts.rcond)
+            xi, regression, bad, d = _regress(thetas[j], fitted_derivs[state], rows, opts.rcond,
+                                            opts.residual_diagnostics)
             coefs.append(xi)
             regressions.append(regression)
             flagged.append(bad)

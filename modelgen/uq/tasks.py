@@ -9,6 +9,7 @@ so any executor gives the same results.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass, field
 
@@ -141,13 +142,17 @@ def fit_chunk(task: tuple) -> list[AppRecord]:
     ``task = (laws, applications, alphas, fit_options)`` with ``laws`` model name ->
     prepared friction law (:func:`modelgen.identify.fit.prepare`; small, picklable, so a
     worker needs no symbolic work). An application failed upstream, or whose fit fails or
-    raises, becomes a record with its status and reason.
+    raises, becomes a record with its status and reason. The records keep no diagnostic but
+    the adequacy statistics, so the fits skip the residual diagnostics
+    (``FitOptions.residual_diagnostics``; the same records).
     """
+    from ..identify.base import FitOptions
     from ..identify.fit import fit_applications
 
     laws, apps, alphas, fit_options = task
     finish = functools.partial(_finish, alphas=tuple(alphas))
-    rows = fit_applications(apps, laws, fit_options, finish)
+    options = dataclasses.replace(FitOptions.coerce(fit_options), residual_diagnostics=False)
+    rows = fit_applications(apps, laws, options, finish)
     return [row[name] for row in rows for name in laws]
 
 
