@@ -515,6 +515,7 @@ class EquationError(Estimator):
         else 0 (white)."""
         law, opts = self.law, self.options
         smoothers, noise, colour = {}, {}, {}
+        self._noise_lag1s = {}           # column -> (raw, samples, φ): :meth:`_smoothing_residual` reads it again
         coefficient_column = self.coefficient_column()
         for name in (*law.states, *law.inputs):
             column = law.column(name)
@@ -531,7 +532,9 @@ class EquationError(Estimator):
             noise[name] = float(np.sqrt(np.mean((raw[seen] - values[name][seen]) ** 2))) if seen.any() else 0.0
             # coloured (second differences): AR(1) of the residual's own lag-1 correlation, which
             # the noise level is the RMS of too (the second differences cannot tell 0.8 from 1)
-            coloured = _noise_lag1(raw[seen]) > MIN_NOISE_COLOUR
+            phi = _noise_lag1(raw[seen])
+            self._noise_lag1s[column] = (raw, seen, phi)
+            coloured = phi > MIN_NOISE_COLOUR
             colour[name] = min(max(_lag1(raw[seen] - values[name][seen]), 0.0), 0.95) if coloured else 0.0
         return smoothers, noise, colour
 
@@ -719,6 +722,15 @@ class EquationError(Estimator):
         raw[drop] = np.nan
         return sorted(blocked + drop), reasons + [note]
 
+    def _known_noise_lag1(self, column: str, raw: np.ndarray, rows: np.ndarray, f: np.ndarray) -> float:
+        """:func:`_noise_lag1` of ``f = raw[rows]``: the value :meth:`_noise` found for the same
+        column and samples (every sample of the state's column present: the same numbers), else
+        computed (a profile of the default study's fits: its 6 calls per fit were 1.6 %)."""
+        known = getattr(self, "_noise_lag1s", {}).get(column)
+        if known is not None and known[0] is raw and np.array_equal(known[1], rows):
+            return known[2]
+        return _noise_lag1(f)
+
     def _smoothing_residual(self, signals, values, observed, raw, blocked, reasons):
         """Reject the rates of every state whose TV smoothing leaves structure in ``raw -
         smoothed`` (lag-1 correlation above :data:`MAX_SMOOTHING_LAG1`, white sensor noise
@@ -732,9 +744,10 @@ class EquationError(Estimator):
         smeared = {}
         for j, state in enumerate(lib.states):
             column = self.law.column(state)
-            f = signals.raw(column)[observed]
+            measured = signals.raw(column)
+            f = measured[observed]
             correlation = _lag1(f - values[state][observed])
-            noise = _noise_lag1(f)
+            noise = self._known_noise_lag1(column, measured, observed, f)
             if correlation > max(MAX_SMOOTHING_LAG1, noise + NOISE_LAG1_MARGIN):
                 alpha = opts.alpha_mu if column == coefficient_column else opts.alpha_T
                 smeared[j] = (column, correlation, noise, alpha)
