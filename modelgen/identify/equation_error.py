@@ -155,10 +155,11 @@ class BatchRefit:
         return out
 
 
-def _regress(theta: np.ndarray, target: np.ndarray, rows: slice, rcond: float):
+def _regress(theta: np.ndarray, target: np.ndarray, rows: slice, rcond: float, correlation: bool = True):
     """Least squares of one rate on its library matrix ``theta`` (n, k): coefficients (k,),
     the regression (library rows (m, k), residuals (m,)) for the joint covariance, indices
-    of terms in exactly-degenerate directions, diagnostics."""
+    of terms in exactly-degenerate directions, diagnostics (``correlation``: with the
+    residuals' correlation time, :func:`.gauss_newton.correlation_time`)."""
     Theta = theta[rows]
     y = target[rows]
     xi, s, Vt, good = _solve(Theta, y, rcond)
@@ -166,14 +167,14 @@ def _regress(theta: np.ndarray, target: np.ndarray, rows: slice, rcond: float):
     for i in np.nonzero(~good)[0]:
         flagged |= set(np.nonzero(np.abs(Vt[i]) > 0.1)[0].tolist())
     resid = y - Theta @ xi
-    tau = correlation_time(resid)
     ss = float(np.sum((y - y.mean()) ** 2))
     diag = {
         "condition": float(s[0] / s[-1]) if s[-1] > 0 else float("inf"),
         "r2": float(1.0 - resid @ resid / ss) if ss > 0 else float("nan"),
         "rmse": float(np.sqrt(np.mean(resid**2))),
-        "correlation_time": tau,
     }
+    if correlation:
+        diag["correlation_time"] = correlation_time(resid)
     return xi, (Theta, resid), flagged, diag
 
 
@@ -423,7 +424,8 @@ class EquationError(Estimator):
         thetas = [lib.evaluate(fitted_values, j) for j in range(len(lib.states))]
         coefs, regressions, flagged, unexplained, conditions = [], [], [], [], []
         for j, state in enumerate(lib.states):
-            xi, regression, bad, d = _regress(thetas[j], fitted_derivs[state], rows, opts.rcond)
+            xi, regression, bad, d = _regress(thetas[j], fitted_derivs[state], rows, opts.rcond,
+                                            opts.residual_diagnostics)
             coefs.append(xi)
             regressions.append(regression)
             flagged.append(bad)
@@ -513,6 +515,7 @@ class EquationError(Estimator):
         else 0 (white)."""
         law, opts = self.law, self.options
         smoothers, noise, colour = {}, {}, {}
+        self._noise_lag1s = {}           # column -> (raw, samples, φ): :meth:`_smoothing_residual` reads it again
         coefficient_column = self.coefficient_column()
         for name in (*law.states, *law.inputs):
             column = law.column(name)
@@ -529,7 +532,9 @@ class EquationError(Estimator):
             noise[name] = float(np.sqrt(np.mean((raw[seen] - values[name][seen]) ** 2))) if seen.any() else 0.0
             # coloured (second differences): AR(1) of the residual's own lag-1 correlation, which
             # the noise level is the RMS of too (the second differences cannot tell 0.8 from 1)
-            coloured = _noise_lag1(raw[seen]) > MIN_NOISE_COLOUR
+            phi = _noise_lag1(raw[seen])
+            self._noise_lag1s[column] = (raw, seen, phi)
+            coloured = phi > MIN_NOISE_COLOUR
             colour[name] = min(max(_lag1(raw[seen] - values[name][seen]), 0.0), 0.95) if coloured else 0.0
         return smoothers, noise, colour
 
@@ -717,6 +722,15 @@ class EquationError(Estimator):
         raw[drop] = np.nan
         return sorted(blocked + drop), reasons + [note]
 
+    def _known_noise_lag1(self, column: str, raw: np.ndarray, rows: np.ndarray, f: np.ndarray) -> float:
+        """:func:`_noise_lag1` of ``f = raw[rows]``: the value :meth:`_noise` found for the same
+        column and samples (every sample of the state's column present: the same numbers), else
+        computed (a profile of the default study's fits: its 6 calls per fit were 1.6 %)."""
+        known = getattr(self, "_noise_lag1s", {}).get(column)
+        if known is not None and known[0] is raw and np.array_equal(known[1], rows):
+            return known[2]
+        return _noise_lag1(f)
+
     def _smoothing_residual(self, signals, values, observed, raw, blocked, reasons):
         """Reject the rates of every state whose TV smoothing leaves structure in ``raw -
         smoothed`` (lag-1 correlation above :data:`MAX_SMOOTHING_LAG1`, white sensor noise
@@ -730,9 +744,10 @@ class EquationError(Estimator):
         smeared = {}
         for j, state in enumerate(lib.states):
             column = self.law.column(state)
-            f = signals.raw(column)[observed]
+            measured = signals.raw(column)
+            f = measured[observed]
             correlation = _lag1(f - values[state][observed])
-            noise = _noise_lag1(f)
+            noise = self._known_noise_lag1(column, measured, observed, f)
             if correlation > max(MAX_SMOOTHING_LAG1, noise + NOISE_LAG1_MARGIN):
                 alpha = opts.alpha_mu if column == coefficient_column else opts.alpha_T
                 smeared[j] = (column, correlation, noise, alpha)
