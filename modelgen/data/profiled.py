@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import glob
 import hashlib
+import re
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -28,10 +29,20 @@ from .read import SIGNALS, Procedure, _check_readable, _summarise
 from .timegrid import FileLines
 
 
+def natural_key(path: Path) -> tuple:
+    """Sort key of a file path that reads the numbers in it as numbers: ``run_2.csv`` before
+    ``run_10.csv`` (a rig numbering its exports without leading zeros); the text itself breaks
+    ties (``a01`` and ``a1``)."""
+    text = str(path)
+    parts = re.split(r"(\d+)", text)
+    return tuple(int(p) if i % 2 else p for i, p in enumerate(parts)), text
+
+
 def resolve_files(items, pattern: str = "*.csv") -> list[Path]:
     """The files named by ``items``: paths, glob patterns (``runs/*.csv``) and folders (their
-    files matching ``pattern``), in the order given, each pattern's matches sorted by name;
-    duplicates once. Raises a one-line UserError when an item matches nothing."""
+    files matching ``pattern``), in the order given, each pattern's matches in natural order
+    (:func:`natural_key`: ``run_2`` before ``run_10``); duplicates once. Raises a one-line
+    UserError when an item matches nothing."""
     items = [items] if isinstance(items, (str, Path)) else list(items)
     if not items:
         raise UserError("no measurement files given")
@@ -39,11 +50,11 @@ def resolve_files(items, pattern: str = "*.csv") -> list[Path]:
     for item in items:
         text = str(item)
         if Path(text).is_dir():
-            found = sorted(p for p in Path(text).glob(pattern) if p.is_file())
+            found = sorted((p for p in Path(text).glob(pattern) if p.is_file()), key=natural_key)
             if not found:
                 raise UserError(f"{text}: no files matching {pattern!r} in this folder")
         elif any(c in text for c in "*?["):
-            found = sorted(Path(p) for p in glob.glob(text) if Path(p).is_file())
+            found = sorted((Path(p) for p in glob.glob(text) if Path(p).is_file()), key=natural_key)
             if not found:
                 raise UserError(f"{text}: no files match this pattern")
         else:
