@@ -294,14 +294,28 @@ def _check_name_units(mapping: dict[str, str], path: Path) -> None:
         col = mapping[name]
         unit = _other_name_unit(name, col)
         if unit is not None:
-            raise DataFileError(f"column {col!r} is in {unit!r} by its name; the reader expects "
+            unknown = "" if _reads_as_unit(unit) else " (a unit modelgen does not know)"
+            raise DataFileError(f"column {col!r} is in {unit!r}{unknown} by its name; the reader expects "
                                 f"{_UNIT_SHOWN[name]}: convert the column, or read the file through a reading "
                                 f"profile, which converts units (docs/data.md)", source=str(path))
 
 
+def _reads_as_unit(text: str) -> bool:
+    from . import units
+
+    try:
+        units.parse(text, "")
+    except UserError:
+        return False
+    return True
+
+
 def _other_name_unit(name: str, col: str) -> str | None:
     """The unit at the end of the column name ``col`` read as ``name`` when it is a unit and
-    not the reader's (``K`` of ``temperature [K]``), else None."""
+    not the reader's (``K`` of ``temperature [K]``), else None. Square brackets hold a unit
+    by convention (``Größe [Einheit]``, DIN 1313): one pint does not read (``Fn [kp]``,
+    ``v [km/std]``) is returned too, since reading the values as the reader's unit would be a
+    guess; in round brackets such a text is part of the name (``T (disc)``)."""
     from . import units
 
     found = _NAME_UNIT.search(col)
@@ -310,10 +324,8 @@ def _other_name_unit(name: str, col: str) -> str | None:
     unit = found.group(1)
     if re.sub(r"\s", "", unit).lower() in {u.replace(" ", "") for u in CSV_UNITS[name]}:
         return None
-    try:
-        units.parse(unit, "")
-    except UserError:
-        return None                      # not a unit: part of the column's name
+    if not _reads_as_unit(unit):
+        return unit if found.group(0).lstrip().startswith("[") else None
     return None if units.same_unit(unit, units.TARGET_UNITS[name]) else unit
 
 

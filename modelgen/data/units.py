@@ -53,11 +53,25 @@ def _normalise(text: str) -> str:
     a middle dot as a product and SI exponents written after the symbol (``m s-1``, ``mm2``)."""
     unit = re.sub(r"^[\[(]\s*|\s*[\])]$", "", str(text).strip())
     unit = unit.replace("µ", "u").replace("μ", "u")
-    unit = re.sub(r"^(?:°|deg\s*|grad\s*)([CFK])$", r"deg\1", unit, flags=re.IGNORECASE)
+    unit = re.sub(r"^(?:°|deg\s*|grad\s*|grd\.?\s*)([CFK])$", r"deg\1", unit, flags=re.IGNORECASE)
+    unit = _german(unit)
     unit = re.sub(r"^degk$", "K", unit, flags=re.IGNORECASE)
     unit = unit.replace("·", "*").replace("⋅", "*")
     # SI exponent notation as exports write it: "m s-1", "N m-2", "mm2" -> "m s^-1", ...
     unit = re.sub(r"(?<=[A-Za-z])(-?\d+)(?![\w.])", r"^\1", unit)
+    return unit
+
+
+#: German spellings of rig exports pint does not read as meant: ``Sek.`` (seconds), ``kp``
+#: (kilopond, the weight of a kilogram), ``km/std`` (Stunde), ``U/min`` (Umdrehungen: pint reads
+#: ``U`` as an enzyme unit), ``Upm``
+_GERMAN = ((r"^sek\.?$", "s"), (r"^kp$", "kgf"), (r"/\s*std\.?$", "/h"), (r"^u\s*/\s*(min|s)$", r"revolution/\1"),
+           (r"^upm$", "rpm"))
+
+
+def _german(unit: str) -> str:
+    for pattern, replacement in _GERMAN:
+        unit = re.sub(pattern, replacement, unit, flags=re.IGNORECASE)
     return unit
 
 
@@ -100,6 +114,7 @@ def conversion(text: str, column: str, where: str, scale=1.0) -> tuple[float, fl
         except Exception as exc:
             raise UserError(f"{where}: key 'scale': cannot read {scale!r} as a number with a unit "
                             f"({type(exc).__name__})") from None
+        _refuse_bare_frequency(unit, text, scale, where)
         unit, number = unit * q.units, float(q.magnitude)
     else:
         number = float(scale)
@@ -116,6 +131,21 @@ def conversion(text: str, column: str, where: str, scale=1.0) -> tuple[float, fl
     if offset and number != 1.0:
         raise UserError(f"{where}: a scale with an offset unit ({text!r}) is ambiguous; give the unit only")
     return factor * number, offset, note
+
+
+def _refuse_bare_frequency(unit, text: str, scale: str, where: str) -> None:
+    """A rotational speed times a radius is a sliding speed ``v = omega r``; with a unit that
+    names no angle (``1/min``, ``min-1`` as DIN writes a Drehzahl, ``Hz``) pint reads
+    ``n r`` and the speed would be 2 pi times too small (revolutions, not radians). Refused in
+    one line: ``rpm`` (revolutions per minute) or ``rad/s`` says which is meant."""
+    ureg = registry()
+    if ureg.Quantity(1.0, unit).dimensionality != ureg.Quantity(1.0, "1/s").dimensionality:
+        return
+    if "radian" in ureg.Quantity(1.0, unit).to_root_units().units._units:
+        return
+    raise UserError(f"{where}: unit {text!r} x {scale!r}: a rotational speed in a unit that names no angle is "
+                    f"ambiguous (v = 2 pi n r for revolutions, v = omega r for radians); give the unit 'rpm' "
+                    f"(revolutions per minute, as a Drehzahl in 1/min is) or 'rad/s'")
 
 
 def same_unit(a: str, b: str) -> bool:
