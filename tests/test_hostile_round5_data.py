@@ -317,8 +317,9 @@ def test_a_cof_column_in_percent_fails_saying_so(tmp_path, capsys):
     reasons = pd.read_csv(tmp_path / "fit" / "parameters.csv").reason.tolist()
     assert len(reasons) == 2 and all(
         r.startswith("mu outside [0, 2]: 40 at row ") and "; the column looks like a COF in percent (median 40.7" in r
-        and r.endswith("the mu column is the coefficient itself, divide it by 100 or read the file through a "
-                       "reading profile with scale = 0.01") for r in reasons), reasons
+        and r.endswith("the mu column is the coefficient itself, divide a percentage by 100 (or read the file "
+                       "through a reading profile with scale = 0.01), a friction force by the normal force")
+        for r in reasons), reasons     # a constant 150 N: 40 may as well be a friction force (mu 0.27)
 
 
 def test_a_decimal_comma_file_whose_first_row_holds_integers_only_is_read(tmp_path):

@@ -266,7 +266,7 @@ def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
 
 
-def _excursions(name: str, values: np.ndarray, rows, time, opts: ReadOptions):
+def _excursions(name: str, values: np.ndarray, rows, time, opts: ReadOptions, force=None):
     """(mask of short non-physical runs, problem text or None) for one signal."""
     test, label = _PHYSICAL[name]
     with np.errstate(invalid="ignore"):
@@ -281,14 +281,39 @@ def _excursions(name: str, values: np.ndarray, rows, time, opts: ReadOptions):
     k = int(starts[long[0]])
     return bad, (f"{label}: {values[k]:.6g} at {where(rows, time, k)} ({int(lengths[long].max())} consecutive "
                  f"sample(s), more than {opts.max_excursion}; {int(bad.sum())} sample(s) in total)"
-                 f"{_percent_hint(name, values)}")
+                 f"{_percent_hint(name, values, force)}")
 
 
-def _percent_hint(name: str, values: np.ndarray) -> str:
+def _log_spread(x: np.ndarray) -> float:
+    return float(np.std(np.log(x)))
+
+
+def _friction_force(values: np.ndarray, force) -> tuple[float, str] | None:
+    """For a COF column out of range: (median of its ratio to the normal force, which reading
+    the samples favour) when that ratio is a coefficient (in (0, 2]), else None. A friction
+    force ``F_t = mu F_n`` follows the normal force (its ratio scatters less than itself over
+    a ramp: "force"); a COF in percent does not ("percent"); a constant force cannot tell
+    ("either": with a plateau near 100 N both readings give the same coefficient)."""
+    if force is None:
+        return None
+    ok = np.isfinite(values) & np.isfinite(force) & (values > 0) & (force > 0)
+    if np.count_nonzero(ok) < 10:
+        return None
+    ratio = values[ok] / force[ok]
+    median = float(np.median(ratio))
+    if not 0.0 < median <= MU_RANGE[1]:
+        return None
+    own, of_ratio = _log_spread(values[ok]), _log_spread(ratio)
+    favoured = "force" if of_ratio < 0.5 * own else "percent" if own < 0.5 * of_ratio else "either"
+    return median, favoured
+
+
+def _percent_hint(name: str, values: np.ndarray, force=None) -> str:
     """For a COF column whose median lies in (2, 200]: it is likely in percent (a coefficient
-    of 0.4 written 40), which the failure says, with the way to read it; for one whose median
-    lies in [-2, 0): a COF signed with the sliding direction (``F_t / F_n`` of a rig run the
-    other way), read by its magnitude through a reading profile."""
+    of 0.4 written 40) or a friction force in N (``F_t``, not ``F_t / F_n``), which the failure
+    says, with the way to read it (:func:`_friction_force` decides which the samples favour);
+    for one whose median lies in [-2, 0): a COF signed with the sliding direction (``F_t /
+    F_n`` of a rig run the other way), read by its magnitude through a reading profile."""
     if name != "mu":
         return ""
     finite = values[np.isfinite(values)]
@@ -298,9 +323,20 @@ def _percent_hint(name: str, values: np.ndarray) -> str:
                 "mu = { column = ..., absolute = true }")
     if not finite.size or not 2.0 < float(np.median(finite)) <= 200.0:
         return ""
-    return ("; the column looks like a COF in percent (median "
-            f"{float(np.median(finite)):.4g}): the mu column is the coefficient itself, divide it by 100 or read "
-            "the file through a reading profile with scale = 0.01")
+    percent = ("; the column looks like a COF in percent (median "
+               f"{float(np.median(finite)):.4g}): the mu column is the coefficient itself, divide it by 100 or read "
+               "the file through a reading profile with scale = 0.01")
+    found = _friction_force(values, force)
+    if found is None or found[1] == "percent":
+        return percent
+    as_force = (f"a friction force in N (its ratio to normal_force has median {found[0]:.4g}"
+                + (", steadier than the column itself: it follows the normal force)" if found[1] == "force" else ")"))
+    if found[1] == "force":
+        return (f"; the column looks like {as_force}: the mu column is the coefficient F_t / F_n, divide the "
+                "friction force by the normal force")
+    return (f"; the column looks like a COF in percent (median {float(np.median(finite)):.4g}) or {as_force}: the "
+            "mu column is the coefficient itself, divide a percentage by 100 (or read the file through a reading "
+            "profile with scale = 0.01), a friction force by the normal force")
 
 
 def _missing_values(prep: Preparation, analysed: dict, rows, opts: ReadOptions) -> list[str]:
@@ -315,7 +351,8 @@ def _missing_values(prep: Preparation, analysed: dict, rows, opts: ReadOptions) 
         prep.n_nonfinite += int(np.count_nonzero(~np.isfinite(values) & real))
         flagged = np.zeros(values.size, dtype=bool)
         if name in _PHYSICAL:
-            flagged, problem = _excursions(name, values, rows, time, opts)
+            force = None if "normal_force" in prep.absent else analysed["normal_force"]
+            flagged, problem = _excursions(name, values, rows, time, opts, force)
             if problem:
                 problems.append(problem)
                 continue
