@@ -18,7 +18,8 @@ Irregular sampling is data, not an error: when the stamps do not lie on one unif
 (jitter, a shorter first interval, a logger that switches from 10 Hz to 100 Hz, three or
 more consecutive steps longer than 1.5 grid steps), the phase is **resampled** onto a
 uniform grid of the finest sampling step (the median of the steps up to twice the 1st
-percentile step), phased with the majority of the stamps (the median of their phases modulo the
+percentile step, refined to the median of the steps within half a step of itself),
+phased with the majority of the stamps (the median of their phases modulo the
 step), from the first grid point at or after the first stamp to the last one at or before
 the last stamp; every signal is interpolated linearly between the two stamps around each
 grid point (a grid point on a stamp takes its value exactly; a missing value on either
@@ -37,6 +38,8 @@ import numpy as np
 GAP_FACTOR = 1.5
 #: sample times may deviate from the fitted uniform grid by this fraction of a step
 GRID_TOLERANCE = 0.25
+#: refinements of the finest sampling step at most (:func:`fine_step`; it settles in a few)
+FINE_STEP_ITERATIONS = 50
 
 
 class FileLines:
@@ -203,11 +206,23 @@ def _rate_switch(gaps: np.ndarray) -> bool:
 
 
 def fine_step(tk: np.ndarray) -> float:
-    """The finest sampling step of increasing stamps (m,): the median of the steps up to
-    twice the 1st-percentile step, s."""
+    """The finest sampling step of increasing stamps (m,), s: the median of the steps up to
+    twice the 1st-percentile step, then refined to the fixed point ``h = median of the steps
+    from (2 - GAP_FACTOR) h to GAP_FACTOR h`` (the steps of the finest rate, a window
+    symmetric about h, so a symmetric jitter keeps its median; a slower rate's steps and lost
+    rows left out). Without the refinement a jittered clock's step came out short: stamps of a 100 Hz
+    logger with a jitter of +-3 ms (steps 4-16 ms) have a 1st-percentile step of 4.9 ms, and
+    the median of the steps up to 9.7 ms is 8.0 ms (a 125 Hz grid, a fifth of its samples
+    invented between stamps); the fixed point is 10.0 ms."""
     dt = np.diff(tk)
     low = float(np.quantile(dt, 0.01))
-    return float(np.median(dt[dt <= 2.0 * low]))
+    h = float(np.median(dt[dt <= 2.0 * low]))
+    for _ in range(FINE_STEP_ITERATIONS):
+        refined = float(np.median(dt[((2.0 - GAP_FACTOR) * h <= dt) & (dt <= GAP_FACTOR * h)]))
+        if refined == h:
+            break
+        h = refined
+    return h
 
 
 def resample_grid(tk: np.ndarray) -> tuple[float, float, int]:
