@@ -271,13 +271,33 @@ def _is_row_of_numbers(text: str, sep: str, decimal: str) -> bool:
     return len(fields) >= 2 and all(_is_number(f, decimal) for f in fields)
 
 
+#: file signatures of formats that are not text exports: (leading bytes, what the file is)
+_BINARY = ((b"PAR1", "a Parquet file, not a text export: a reading profile reads delimited text; a Parquet file "
+                     "is read as a plain measurement file (--data FILE, --columns to map its names)"),
+           (b"PK\x03\x04", "a zip archive (an Excel .xlsx workbook is one), not a text export: save the sheet as "
+                            "CSV"),
+           (b"\xd0\xcf\x11\xe0", "an Excel .xls workbook (an OLE2 file), not a text export: save the sheet as CSV"),
+           (b"\x1f\x8b", "gzip-compressed, not a text export: decompress it first"))
+
+
+def _not_text(path: Path, head: bytes) -> None:
+    """DataFileError naming the file when its first bytes are the signature of a binary format
+    (a Parquet file in a folder of exports was read as text and refused with advice to set
+    an encoding; read as Latin-1 it decodes to something)."""
+    for magic, what in _BINARY:
+        if head.startswith(magic):
+            raise DataFileError(f"is {what}", source=str(path))
+
+
 def _export_lines(path: Path, encoding: str) -> list[str]:
     """The export's lines read as ``encoding`` text (a leading byte-order mark dropped);
-    DataFileError naming the file for a UTF-16 file read as another encoding, text that is
-    not ``encoding`` or a file that cannot be read."""
+    DataFileError naming the file for a binary file (:func:`_not_text`), a UTF-16 file read
+    as another encoding, text that is not ``encoding`` or a file that cannot be read."""
     try:
         with open(path, "rb") as fh:
-            bom = fh.read(2)
+            head = fh.read(8)
+        _not_text(path, head)
+        bom = head[:2]
         if bom in (b"\xff\xfe", b"\xfe\xff") and not encoding.lower().replace("-", "").startswith("utf16"):
             # Excel's "Unicode text": a cp1252 or UTF-8 read of it finds no header in
             # NUL-separated characters and showed them as the "first line"
