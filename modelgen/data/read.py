@@ -383,10 +383,23 @@ _NUMBER_DECIMAL_COMMA = _NUMBER.replace(r"\d+\.?\d*", r"\d+,?\d*").replace(r"\.\
 _CLOCK = re.compile(r"^\s*\"?(\d{1,2}[./]\d{1,2}[./]\d{2,4}\s+)?\d{1,2}:\d{2}(:\d{2}([.,]\d+)?)?\"?\s*$")
 
 
-def _first_text(values, path: Path, col: str, row0: int = 0, decimal: str = ".") -> None:
+#: what the message of a text id (``B001``) adds: the reader that takes such ids
+_TEXT_ID_HINT = (" (a plain file's application ids are integers; text ids such as 'B001' or 'T-01' are read "
+                 "through a reading profile with [applications] split = \"column\", docs/data.md)")
+
+
+def _text_id_hint(path: Path) -> str:
+    """A reading profile reads text; a Parquet file's text ids are renumbered instead."""
+    if Path(path).suffix.lower() in (".parquet", ".pq"):
+        return (" (application ids are integers: number the applications 1, 2, ... in the order they were run; "
+                "a reading profile reads text ids of delimited text exports only)")
+    return _TEXT_ID_HINT
+
+
+def _first_text(values, path: Path, col: str, row0: int = 0, decimal: str = ".", otherwise: str = "") -> None:
     """Raise naming the first non-numeric value of a string column (pyarrow array); with
     ``decimal`` ``","`` a number is written with a decimal comma (``1.234,5`` and ``0.41``
-    are not numbers then)."""
+    are not numbers then). ``otherwise``: the message's hint where no other applies."""
     import pyarrow.compute as pc
 
     ok = pc.match_substring_regex(values.cast("string"), _NUMBER if decimal == "." else _NUMBER_DECIMAL_COMMA)
@@ -397,7 +410,7 @@ def _first_text(values, path: Path, col: str, row0: int = 0, decimal: str = ".")
         text = values[k].as_py()
         shown = repr(text if len(text) <= 40 else text[:40] + "...")
         hint = (" (the file is read with a decimal comma, as its first data line with a decimal mark; a decimal "
-                "point or a thousands separator is not a number then)" if decimal == "," else "")
+                "point or a thousands separator is not a number then)" if decimal == "," else otherwise)
         if _CLOCK.match(text):
             hint = (" (a clock time: a time column is read as seconds or as ISO 8601 date and time stamps, "
                     "2024-05-01 10:00:01.5)")
@@ -424,7 +437,7 @@ def _ids(values, row0: int, path: Path, col: str) -> np.ndarray:
         try:
             values = pc.cast(text, pa.int64())
         except pa.ArrowInvalid:
-            _first_text(text, path, col, row0)
+            _first_text(text, path, col, row0, otherwise=_text_id_hint(path))
             values = pc.cast(text, pa.float64())
     if values.null_count:
         k = int(np.flatnonzero(values.is_null().to_numpy(zero_copy_only=False))[0])
