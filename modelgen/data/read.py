@@ -51,17 +51,26 @@ EXACT_FLOAT_IDS = 2**53
 _NUMBER = r"^\s*[-+]?((\d+\.?\d*)|(\.\d+))([eE][-+]?\d+)?\s*$|^\s*[-+]?(nan|NaN|NAN|inf|Inf|INF)\s*$|^\s*$"
 
 
+#: a comma that starts the next NAME= of --columns (a comma inside a column name does not)
+_MAPPING_COMMA = re.compile(r",(?=\s*[A-Za-z_]\w*\s*=)")
+
+
 def parse_column_mapping(text: str | None) -> dict[str, str]:
-    """Parse ``"mu=COF,temperature=T_disc"`` into {documented name: file column}."""
+    """Parse ``"mu=COF,temperature=T_disc"`` into {documented name: file column}. An item
+    ends at the comma before the next ``NAME=``, so a column name that holds a
+    comma (``normal_force=Fn, gefiltert``) is read whole; quotes around it are dropped."""
     if not text:
         return {}
     mapping = {}
-    for item in text.split(","):
+    for item in _MAPPING_COMMA.split(text):
         if not item.strip():
             continue
         if "=" not in item:
             raise UserError(f"--columns: expected NAME=COLUMN, got {item.strip()!r}")
         key, value = (s.strip() for s in item.split("=", 1))
+        value = value.rstrip(", ")            # a trailing comma (mu=COF,) holds no item
+        if len(value) >= 2 and value[0] == value[-1] and value[0] in "\"'":
+            value = value[1:-1]
         if key not in COLUMNS:
             raise UserError(f"--columns: unknown name {key!r} (known: {', '.join(COLUMNS)})")
         if not value:
