@@ -53,3 +53,19 @@ def test_natural_key_keeps_padded_names_in_name_order():
     names = ["HT-2n-6-4 2_001.csv", "HT-2n-6-4 2_002.csv", "HT-2n-6-4 2_050.csv", "a01.csv", "a1.csv", "b.csv"]
     assert sorted(names, key=lambda n: natural_key(Path(n))) == sorted(names)
     assert sorted(["r10", "r9", "r100", "r1"], key=lambda n: natural_key(Path(n))) == ["r1", "r9", "r10", "r100"]
+
+
+def test_a_folder_leaves_hidden_files_out_as_a_pattern_does(tmp_path):
+    """A folder copied from a Mac holds an AppleDouble file ``._Bremsung_1.csv`` beside each
+    export (binary resource data). The folder read took it as an export and stopped ("no
+    header line with the profile's columns"), where the pattern ``exports/*.csv`` skipped it."""
+    data = tmp_path / "exports"
+    data.mkdir()
+    for k in (1, 2):
+        _write(data, k)
+        (data / f"._Bremsung_{k}.csv").write_bytes(b"\x00\x05\x16\x07\x00\x02\x00\x00Mac OS X        ")
+    (tmp_path / "rig.toml").write_text(PROFILE)
+    by_folder = open_profiled(str(tmp_path / "rig.toml"), str(data))
+    by_pattern = open_profiled(str(tmp_path / "rig.toml"), str(data / "*.csv"))
+    assert [a.source for a in by_folder.index] == [a.source for a in by_pattern.index] \
+        == ["Bremsung_1.csv", "Bremsung_2.csv"]

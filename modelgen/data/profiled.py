@@ -40,9 +40,9 @@ def natural_key(path: Path) -> tuple:
 
 def resolve_files(items, pattern: str = "*.csv") -> list[Path]:
     """The files named by ``items``: paths, glob patterns (``runs/*.csv``) and folders (their
-    files matching ``pattern``), in the order given, each pattern's matches in natural order
-    (:func:`natural_key`: ``run_2`` before ``run_10``); duplicates once. Raises a one-line
-    UserError when an item matches nothing."""
+    files matching ``pattern``, hidden files left out as a shell pattern leaves them out), in the
+    order given, each pattern's matches in natural order (:func:`natural_key`: ``run_2`` before
+    ``run_10``); duplicates once. Raises a one-line UserError when an item matches nothing."""
     items = [items] if isinstance(items, (str, Path)) else list(items)
     if not items:
         raise UserError("no measurement files given")
@@ -50,7 +50,8 @@ def resolve_files(items, pattern: str = "*.csv") -> list[Path]:
     for item in items:
         text = str(item)
         if Path(text).is_dir():
-            found = sorted((p for p in Path(text).glob(pattern) if p.is_file()), key=natural_key)
+            found = sorted((p for p in Path(text).glob(pattern) if p.is_file() and not p.name.startswith(".")),
+                           key=natural_key)     # hidden files (macOS's ._name) as a shell pattern
             if not found:
                 raise UserError(f"{text}: no files matching {pattern!r} in this folder")
         elif any(c in text for c in "*?["):
