@@ -538,9 +538,16 @@ SHORT_PHASE_NOTE_START = "loaded phase shorter than "
 FAST_SPEED_MS = 200.0
 #: how that note starts
 FAST_SPEED_NOTE_START = "sliding speed above "
-#: the starts of every note that a column's unit (the time base, the speed) may be wrong
-#: (printed on the console of ``fit`` and ``run``)
-TIME_UNIT_NOTE_STARTS = (SLOW_STEP_NOTE_START, SHORT_PHASE_NOTE_START, FAST_SPEED_NOTE_START)
+#: a temperature (°C as read) at or above which every loaded sample of an application lies
+#: when its column is in kelvin: 250 K is -23 °C, colder than any rig hall, so a column in
+#: kelvin never reads lower; a disc that never cools below 250 °C in a whole braking is rare
+#: (a fade stop), and the note only says what was read
+KELVIN_SUSPECT_C = 250.0
+#: how that note starts
+KELVIN_NOTE_START = "temperature at or above "
+#: the starts of every note that a column's unit (the time base, the speed, the temperature)
+#: may be wrong (printed on the console of ``fit`` and ``run``)
+TIME_UNIT_NOTE_STARTS = (SLOW_STEP_NOTE_START, SHORT_PHASE_NOTE_START, FAST_SPEED_NOTE_START, KELVIN_NOTE_START)
 
 
 def _short_phase_note() -> str:
@@ -649,6 +656,22 @@ def _velocity_sign(prep: Preparation, arrays: dict) -> None:
                           "or rpm is read through a reading profile with its unit (docs/data.md)")
 
 
+def _kelvin_note(prep: Preparation, arrays: dict) -> None:
+    """Note an application whose temperature reads :data:`KELVIN_SUSPECT_C` or more at every
+    loaded sample: a column in kelvin read as °C (20 °C reads as 293), which no number in a
+    plain file tells from a hot disc. Read so, a law with a temperature state (Ostermeyer's
+    ``gamma T_p``) is fitted on a temperature 273.15 too high: on 20 stop brakings the
+    study's P(stable) read 0.60 for 0.25, 7 of 20 verdicts flipped, with no word."""
+    if "temperature" in prep.absent:
+        return
+    temp = np.asarray(arrays["temperature"][prep.start:prep.stop], dtype=np.float64)
+    temp = temp[np.isfinite(temp)]
+    if temp.size and float(np.min(temp)) >= KELVIN_SUSPECT_C:
+        prep.notes.append(f"{KELVIN_NOTE_START}{KELVIN_SUSPECT_C:g} °C at every loaded sample, the temperature "
+                          "column read in °C: a column in kelvin (293 K is 20 °C) is read through a reading profile "
+                          "with the unit \"K\" (docs/data.md)")
+
+
 def too_short(n: int, time: np.ndarray, absent=()) -> Preparation:
     """The failed :class:`Preparation` of an application of ``n`` < :data:`MIN_SAMPLES` rows."""
     return Preparation(n_rows=n, stop=n, absent=tuple(absent)).fail(
@@ -697,6 +720,7 @@ def prepare_application(arrays: dict, first_row, options: ReadOptions | None = N
         prep.n_resampled = frame.n_interpolated
         prep.notes.append(_resample_note(frame, m))
     _velocity_sign(prep, arrays)
+    _kelvin_note(prep, arrays)
     analysed = apply_preparation(arrays, prep)
     rows = _file_rows(prep, first_row, frame, time)
     problems = (_missing_values(prep, analysed, rows, opts) or _zero_coefficient(prep, analysed)
