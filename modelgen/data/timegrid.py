@@ -138,8 +138,26 @@ def _order_problems(tk: np.ndarray, rows: np.ndarray) -> list[str]:
                         f"{tk[k - 1]:.6g} s -> {tk[k]:.6g} s ({back.size} time(s))")
     same = np.flatnonzero(dt == 0)
     if same.size:
-        problems.append(f"time stamp repeated at {where(rows, tk, same[0] + 1)} ({same.size} time(s))")
+        problems.append(f"time stamp repeated at {where(rows, tk, same[0] + 1)} ({same.size} time(s))"
+                        f"{_resolution_hint(dt, same.size)}")
     return problems
+
+
+#: a share of repeated stamps from which on the time column is coarser than the sampling
+COARSE_STAMP_SHARE = 0.1
+
+
+def _resolution_hint(dt: np.ndarray, n_same: int) -> str:
+    """For a time column whose stamps repeat in more than :data:`COARSE_STAMP_SHARE` of the
+    steps (an export that rounds the time to 0.1 s at 100 Hz): that the column's resolution,
+    its smallest step, is coarser than the sampling, and the way out. Without it the failure
+    said "time stamp repeated at row 2 (578 time(s))" in every application, not the cause."""
+    if n_same <= COARSE_STAMP_SHARE * dt.size:
+        return ""
+    steps = dt[dt > 0]
+    resolution = f", resolution {float(np.min(steps)):.6g} s" if steps.size else ""
+    return (f"; the time column is coarser than the sampling ({n_same} of {dt.size} steps 0{resolution}: the time "
+            "rounded by the export): export it with more decimals")
 
 
 def _line(k: np.ndarray, y: np.ndarray) -> tuple[float, float]:
