@@ -63,7 +63,7 @@ def parse_column_mapping(text: str | None) -> dict[str, str]:
         return {}
     mapping = {}
     for item in _MAPPING_COMMA.split(text):
-        if not item.strip():
+        if not item.strip(" ,\t"):        # empty items (a trailing or doubled comma)
             continue
         if "=" not in item:
             raise UserError(f"--columns: expected NAME=COLUMN, got {item.strip()!r}")
