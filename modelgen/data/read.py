@@ -51,17 +51,26 @@ EXACT_FLOAT_IDS = 2**53
 _NUMBER = r"^\s*[-+]?((\d+\.?\d*)|(\.\d+))([eE][-+]?\d+)?\s*$|^\s*[-+]?(nan|NaN|NAN|inf|Inf|INF)\s*$|^\s*$"
 
 
+#: a comma that starts the next NAME= of --columns (a comma inside a column name does not)
+_MAPPING_COMMA = re.compile(r",(?=\s*[A-Za-z_]\w*\s*=)")
+
+
 def parse_column_mapping(text: str | None) -> dict[str, str]:
-    """Parse ``"mu=COF,temperature=T_disc"`` into {documented name: file column}."""
+    """Parse ``"mu=COF,temperature=T_disc"`` into {documented name: file column}. An item
+    ends at the comma before the next ``NAME=``, so a column name that holds a
+    comma (``normal_force=Fn, gefiltert``) is read whole; quotes around it are dropped."""
     if not text:
         return {}
     mapping = {}
-    for item in text.split(","):
-        if not item.strip():
+    for item in _MAPPING_COMMA.split(text):
+        if not item.strip(" ,\t"):        # empty items (a trailing or doubled comma)
             continue
         if "=" not in item:
             raise UserError(f"--columns: expected NAME=COLUMN, got {item.strip()!r}")
         key, value = (s.strip() for s in item.split("=", 1))
+        value = value.rstrip(", ")            # a trailing comma (mu=COF,) holds no item
+        if len(value) >= 2 and value[0] == value[-1] and value[0] in "\"'":
+            value = value[1:-1]
         if key not in COLUMNS:
             raise UserError(f"--columns: unknown name {key!r} (known: {', '.join(COLUMNS)})")
         if not value:
@@ -294,14 +303,28 @@ def _check_name_units(mapping: dict[str, str], path: Path) -> None:
         col = mapping[name]
         unit = _other_name_unit(name, col)
         if unit is not None:
-            raise DataFileError(f"column {col!r} is in {unit!r} by its name; the reader expects "
+            unknown = "" if _reads_as_unit(unit) else " (a unit modelgen does not know)"
+            raise DataFileError(f"column {col!r} is in {unit!r}{unknown} by its name; the reader expects "
                                 f"{_UNIT_SHOWN[name]}: convert the column, or read the file through a reading "
                                 f"profile, which converts units (docs/data.md)", source=str(path))
 
 
+def _reads_as_unit(text: str) -> bool:
+    from . import units
+
+    try:
+        units.parse(text, "")
+    except UserError:
+        return False
+    return True
+
+
 def _other_name_unit(name: str, col: str) -> str | None:
     """The unit at the end of the column name ``col`` read as ``name`` when it is a unit and
-    not the reader's (``K`` of ``temperature [K]``), else None."""
+    not the reader's (``K`` of ``temperature [K]``), else None. Square brackets hold a unit
+    by convention (``Größe [Einheit]``, DIN 1313): one pint does not read (``Fn [kp]``,
+    ``v [km/std]``) is returned too, since reading the values as the reader's unit would be a
+    guess; in round brackets such a text is part of the name (``T (disc)``)."""
     from . import units
 
     found = _NAME_UNIT.search(col)
@@ -310,10 +333,8 @@ def _other_name_unit(name: str, col: str) -> str | None:
     unit = found.group(1)
     if re.sub(r"\s", "", unit).lower() in {u.replace(" ", "") for u in CSV_UNITS[name]}:
         return None
-    try:
-        units.parse(unit, "")
-    except UserError:
-        return None                      # not a unit: part of the column's name
+    if not _reads_as_unit(unit):
+        return unit if found.group(0).lstrip().startswith("[") else None
     return None if units.same_unit(unit, units.TARGET_UNITS[name]) else unit
 
 
@@ -371,10 +392,23 @@ _NUMBER_DECIMAL_COMMA = _NUMBER.replace(r"\d+\.?\d*", r"\d+,?\d*").replace(r"\.\
 _CLOCK = re.compile(r"^\s*\"?(\d{1,2}[./]\d{1,2}[./]\d{2,4}\s+)?\d{1,2}:\d{2}(:\d{2}([.,]\d+)?)?\"?\s*$")
 
 
-def _first_text(values, path: Path, col: str, row0: int = 0, decimal: str = ".") -> None:
+#: what the message of a text id (``B001``) adds: the reader that takes such ids
+_TEXT_ID_HINT = (" (a plain file's application ids are integers; text ids such as 'B001' or 'T-01' are read "
+                 "through a reading profile with [applications] split = \"column\", docs/data.md)")
+
+
+def _text_id_hint(path: Path) -> str:
+    """A reading profile reads text; a Parquet file's text ids are renumbered instead."""
+    if Path(path).suffix.lower() in (".parquet", ".pq"):
+        return (" (application ids are integers: number the applications 1, 2, ... in the order they were run; "
+                "a reading profile reads text ids of delimited text exports only)")
+    return _TEXT_ID_HINT
+
+
+def _first_text(values, path: Path, col: str, row0: int = 0, decimal: str = ".", otherwise: str = "") -> None:
     """Raise naming the first non-numeric value of a string column (pyarrow array); with
     ``decimal`` ``","`` a number is written with a decimal comma (``1.234,5`` and ``0.41``
-    are not numbers then)."""
+    are not numbers then). ``otherwise``: the message's hint where no other applies."""
     import pyarrow.compute as pc
 
     ok = pc.match_substring_regex(values.cast("string"), _NUMBER if decimal == "." else _NUMBER_DECIMAL_COMMA)
@@ -385,7 +419,7 @@ def _first_text(values, path: Path, col: str, row0: int = 0, decimal: str = ".")
         text = values[k].as_py()
         shown = repr(text if len(text) <= 40 else text[:40] + "...")
         hint = (" (the file is read with a decimal comma, as its first data line with a decimal mark; a decimal "
-                "point or a thousands separator is not a number then)" if decimal == "," else "")
+                "point or a thousands separator is not a number then)" if decimal == "," else otherwise)
         if _CLOCK.match(text):
             hint = (" (a clock time: a time column is read as seconds or as ISO 8601 date and time stamps, "
                     "2024-05-01 10:00:01.5)")
@@ -412,7 +446,7 @@ def _ids(values, row0: int, path: Path, col: str) -> np.ndarray:
         try:
             values = pc.cast(text, pa.int64())
         except pa.ArrowInvalid:
-            _first_text(text, path, col, row0)
+            _first_text(text, path, col, row0, otherwise=_text_id_hint(path))
             values = pc.cast(text, pa.float64())
     if values.null_count:
         k = int(np.flatnonzero(values.is_null().to_numpy(zero_copy_only=False))[0])

@@ -18,7 +18,8 @@ Irregular sampling is data, not an error: when the stamps do not lie on one unif
 (jitter, a shorter first interval, a logger that switches from 10 Hz to 100 Hz, three or
 more consecutive steps longer than 1.5 grid steps), the phase is **resampled** onto a
 uniform grid of the finest sampling step (the median of the steps up to twice the 1st
-percentile step), phased with the majority of the stamps (the median of their phases modulo the
+percentile step, refined to the median of the steps within half a step of itself),
+phased with the majority of the stamps (the median of their phases modulo the
 step), from the first grid point at or after the first stamp to the last one at or before
 the last stamp; every signal is interpolated linearly between the two stamps around each
 grid point (a grid point on a stamp takes its value exactly; a missing value on either
@@ -37,6 +38,8 @@ import numpy as np
 GAP_FACTOR = 1.5
 #: sample times may deviate from the fitted uniform grid by this fraction of a step
 GRID_TOLERANCE = 0.25
+#: refinements of the finest sampling step at most (:func:`fine_step`; it settles in a few)
+FINE_STEP_ITERATIONS = 50
 
 
 class FileLines:
@@ -135,8 +138,26 @@ def _order_problems(tk: np.ndarray, rows: np.ndarray) -> list[str]:
                         f"{tk[k - 1]:.6g} s -> {tk[k]:.6g} s ({back.size} time(s))")
     same = np.flatnonzero(dt == 0)
     if same.size:
-        problems.append(f"time stamp repeated at {where(rows, tk, same[0] + 1)} ({same.size} time(s))")
+        problems.append(f"time stamp repeated at {where(rows, tk, same[0] + 1)} ({same.size} time(s))"
+                        f"{_resolution_hint(dt, same.size)}")
     return problems
+
+
+#: a share of repeated stamps from which on the time column is coarser than the sampling
+COARSE_STAMP_SHARE = 0.1
+
+
+def _resolution_hint(dt: np.ndarray, n_same: int) -> str:
+    """For a time column whose stamps repeat in more than :data:`COARSE_STAMP_SHARE` of the
+    steps (an export that rounds the time to 0.1 s at 100 Hz): that the column's resolution,
+    its smallest step, is coarser than the sampling, and the way out. Without it the failure
+    said "time stamp repeated at row 2 (578 time(s))" in every application, not the cause."""
+    if n_same <= COARSE_STAMP_SHARE * dt.size:
+        return ""
+    steps = dt[dt > 0]
+    resolution = f", resolution {float(np.min(steps)):.6g} s" if steps.size else ""
+    return (f"; the time column is coarser than the sampling ({n_same} of {dt.size} steps 0{resolution}: the time "
+            "rounded by the export): export it with more decimals")
 
 
 def _line(k: np.ndarray, y: np.ndarray) -> tuple[float, float]:
@@ -203,11 +224,23 @@ def _rate_switch(gaps: np.ndarray) -> bool:
 
 
 def fine_step(tk: np.ndarray) -> float:
-    """The finest sampling step of increasing stamps (m,): the median of the steps up to
-    twice the 1st-percentile step, s."""
+    """The finest sampling step of increasing stamps (m,), s: the median of the steps up to
+    twice the 1st-percentile step, then refined to the fixed point ``h = median of the steps
+    from (2 - GAP_FACTOR) h to GAP_FACTOR h`` (the steps of the finest rate, a window
+    symmetric about h, so a symmetric jitter keeps its median; a slower rate's steps and lost
+    rows left out). Without the refinement a jittered clock's step came out short: stamps of a 100 Hz
+    logger with a jitter of +-3 ms (steps 4-16 ms) have a 1st-percentile step of 4.9 ms, and
+    the median of the steps up to 9.7 ms is 8.0 ms (a 125 Hz grid, a fifth of its samples
+    invented between stamps); the fixed point is 10.0 ms."""
     dt = np.diff(tk)
     low = float(np.quantile(dt, 0.01))
-    return float(np.median(dt[dt <= 2.0 * low]))
+    h = float(np.median(dt[dt <= 2.0 * low]))
+    for _ in range(FINE_STEP_ITERATIONS):
+        refined = float(np.median(dt[((2.0 - GAP_FACTOR) * h <= dt) & (dt <= GAP_FACTOR * h)]))
+        if refined == h:
+            break
+        h = refined
+    return h
 
 
 def resample_grid(tk: np.ndarray) -> tuple[float, float, int]:

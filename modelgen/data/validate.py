@@ -266,7 +266,7 @@ def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
 
 
-def _excursions(name: str, values: np.ndarray, rows, time, opts: ReadOptions):
+def _excursions(name: str, values: np.ndarray, rows, time, opts: ReadOptions, force=None):
     """(mask of short non-physical runs, problem text or None) for one signal."""
     test, label = _PHYSICAL[name]
     with np.errstate(invalid="ignore"):
@@ -281,14 +281,39 @@ def _excursions(name: str, values: np.ndarray, rows, time, opts: ReadOptions):
     k = int(starts[long[0]])
     return bad, (f"{label}: {values[k]:.6g} at {where(rows, time, k)} ({int(lengths[long].max())} consecutive "
                  f"sample(s), more than {opts.max_excursion}; {int(bad.sum())} sample(s) in total)"
-                 f"{_percent_hint(name, values)}")
+                 f"{_percent_hint(name, values, force)}")
 
 
-def _percent_hint(name: str, values: np.ndarray) -> str:
+def _log_spread(x: np.ndarray) -> float:
+    return float(np.std(np.log(x)))
+
+
+def _friction_force(values: np.ndarray, force) -> tuple[float, str] | None:
+    """For a COF column out of range: (median of its ratio to the normal force, which reading
+    the samples favour) when that ratio is a coefficient (in (0, 2]), else None. A friction
+    force ``F_t = mu F_n`` follows the normal force (its ratio scatters less than itself over
+    a ramp: "force"); a COF in percent does not ("percent"); a constant force cannot tell
+    ("either": with a plateau near 100 N both readings give the same coefficient)."""
+    if force is None:
+        return None
+    ok = np.isfinite(values) & np.isfinite(force) & (values > 0) & (force > 0)
+    if np.count_nonzero(ok) < 10:
+        return None
+    ratio = values[ok] / force[ok]
+    median = float(np.median(ratio))
+    if not 0.0 < median <= MU_RANGE[1]:
+        return None
+    own, of_ratio = _log_spread(values[ok]), _log_spread(ratio)
+    favoured = "force" if of_ratio < 0.5 * own else "percent" if own < 0.5 * of_ratio else "either"
+    return median, favoured
+
+
+def _percent_hint(name: str, values: np.ndarray, force=None) -> str:
     """For a COF column whose median lies in (2, 200]: it is likely in percent (a coefficient
-    of 0.4 written 40), which the failure says, with the way to read it; for one whose median
-    lies in [-2, 0): a COF signed with the sliding direction (``F_t / F_n`` of a rig run the
-    other way), read by its magnitude through a reading profile."""
+    of 0.4 written 40) or a friction force in N (``F_t``, not ``F_t / F_n``), which the failure
+    says, with the way to read it (:func:`_friction_force` decides which the samples favour);
+    for one whose median lies in [-2, 0): a COF signed with the sliding direction (``F_t /
+    F_n`` of a rig run the other way), read by its magnitude through a reading profile."""
     if name != "mu":
         return ""
     finite = values[np.isfinite(values)]
@@ -298,9 +323,20 @@ def _percent_hint(name: str, values: np.ndarray) -> str:
                 "mu = { column = ..., absolute = true }")
     if not finite.size or not 2.0 < float(np.median(finite)) <= 200.0:
         return ""
-    return ("; the column looks like a COF in percent (median "
-            f"{float(np.median(finite)):.4g}): the mu column is the coefficient itself, divide it by 100 or read "
-            "the file through a reading profile with scale = 0.01")
+    percent = ("; the column looks like a COF in percent (median "
+               f"{float(np.median(finite)):.4g}): the mu column is the coefficient itself, divide it by 100 or read "
+               "the file through a reading profile with scale = 0.01")
+    found = _friction_force(values, force)
+    if found is None or found[1] == "percent":
+        return percent
+    as_force = (f"a friction force in N (its ratio to normal_force has median {found[0]:.4g}"
+                + (", steadier than the column itself: it follows the normal force)" if found[1] == "force" else ")"))
+    if found[1] == "force":
+        return (f"; the column looks like {as_force}: the mu column is the coefficient F_t / F_n, divide the "
+                "friction force by the normal force")
+    return (f"; the column looks like a COF in percent (median {float(np.median(finite)):.4g}) or {as_force}: the "
+            "mu column is the coefficient itself, divide a percentage by 100 (or read the file through a reading "
+            "profile with scale = 0.01), a friction force by the normal force")
 
 
 def _missing_values(prep: Preparation, analysed: dict, rows, opts: ReadOptions) -> list[str]:
@@ -315,7 +351,8 @@ def _missing_values(prep: Preparation, analysed: dict, rows, opts: ReadOptions) 
         prep.n_nonfinite += int(np.count_nonzero(~np.isfinite(values) & real))
         flagged = np.zeros(values.size, dtype=bool)
         if name in _PHYSICAL:
-            flagged, problem = _excursions(name, values, rows, time, opts)
+            force = None if "normal_force" in prep.absent else analysed["normal_force"]
+            flagged, problem = _excursions(name, values, rows, time, opts, force)
             if problem:
                 problems.append(problem)
                 continue
@@ -501,9 +538,16 @@ SHORT_PHASE_NOTE_START = "loaded phase shorter than "
 FAST_SPEED_MS = 200.0
 #: how that note starts
 FAST_SPEED_NOTE_START = "sliding speed above "
-#: the starts of every note that a column's unit (the time base, the speed) may be wrong
-#: (printed on the console of ``fit`` and ``run``)
-TIME_UNIT_NOTE_STARTS = (SLOW_STEP_NOTE_START, SHORT_PHASE_NOTE_START, FAST_SPEED_NOTE_START)
+#: a temperature (°C as read) at or above which every loaded sample of an application lies
+#: when its column is in kelvin: 250 K is -23 °C, colder than any rig hall, so a column in
+#: kelvin never reads lower; a disc that never cools below 250 °C in a whole braking is rare
+#: (a fade stop), and the note only says what was read
+KELVIN_SUSPECT_C = 250.0
+#: how that note starts
+KELVIN_NOTE_START = "temperature at or above "
+#: the starts of every note that a column's unit (the time base, the speed, the temperature)
+#: may be wrong (printed on the console of ``fit`` and ``run``)
+TIME_UNIT_NOTE_STARTS = (SLOW_STEP_NOTE_START, SHORT_PHASE_NOTE_START, FAST_SPEED_NOTE_START, KELVIN_NOTE_START)
 
 
 def _short_phase_note() -> str:
@@ -612,6 +656,22 @@ def _velocity_sign(prep: Preparation, arrays: dict) -> None:
                           "or rpm is read through a reading profile with its unit (docs/data.md)")
 
 
+def _kelvin_note(prep: Preparation, arrays: dict) -> None:
+    """Note an application whose temperature reads :data:`KELVIN_SUSPECT_C` or more at every
+    loaded sample: a column in kelvin read as °C (20 °C reads as 293), which no number in a
+    plain file tells from a hot disc. Read so, a law with a temperature state (Ostermeyer's
+    ``gamma T_p``) is fitted on a temperature 273.15 too high: on 20 stop brakings the
+    study's P(stable) read 0.60 for 0.25, 7 of 20 verdicts flipped, with no word."""
+    if "temperature" in prep.absent:
+        return
+    temp = np.asarray(arrays["temperature"][prep.start:prep.stop], dtype=np.float64)
+    temp = temp[np.isfinite(temp)]
+    if temp.size and float(np.min(temp)) >= KELVIN_SUSPECT_C:
+        prep.notes.append(f"{KELVIN_NOTE_START}{KELVIN_SUSPECT_C:g} °C at every loaded sample, the temperature "
+                          "column read in °C: a column in kelvin (293 K is 20 °C) is read through a reading profile "
+                          "with the unit \"K\" (docs/data.md)")
+
+
 def too_short(n: int, time: np.ndarray, absent=()) -> Preparation:
     """The failed :class:`Preparation` of an application of ``n`` < :data:`MIN_SAMPLES` rows."""
     return Preparation(n_rows=n, stop=n, absent=tuple(absent)).fail(
@@ -660,6 +720,7 @@ def prepare_application(arrays: dict, first_row, options: ReadOptions | None = N
         prep.n_resampled = frame.n_interpolated
         prep.notes.append(_resample_note(frame, m))
     _velocity_sign(prep, arrays)
+    _kelvin_note(prep, arrays)
     analysed = apply_preparation(arrays, prep)
     rows = _file_rows(prep, first_row, frame, time)
     problems = (_missing_values(prep, analysed, rows, opts) or _zero_coefficient(prep, analysed)
