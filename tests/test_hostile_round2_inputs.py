@@ -324,7 +324,11 @@ def test_bounds_hold_equation_error_estimates_too(tmp_path):
         assert np.isnan(value) or lo <= value <= hi
         if before.params["alpha"] < lo:
             assert after.strategy == "output-error" and "outside [fit] bounds" in after.diagnostics["bounded_refit"]
-            on_bound = abs(value - lo) <= 1e-9 * lo   # output error's own optimum may lie inside
-            assert after.diagnostics.get("at_bound") == (f"alpha={lo:g} (lower bound)" if on_bound else None)
+            # output error's own optimum may lie inside; on the bound the fit is not determined
+            # (flag_bounds: every fitted parameter NaN, at_bound names the bound)
+            at_bound = after.diagnostics.get("at_bound")
+            assert at_bound in (None, f"alpha={lo:g} (lower bound)")
+            if at_bound is not None:
+                assert after.status == "non-identifiable" and np.isnan(value)
         else:
             assert after.strategy == "equation-error" and after.params["alpha"] == before.params["alpha"]

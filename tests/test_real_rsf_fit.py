@@ -109,15 +109,17 @@ def test_agrees_with_independent_scipy_fit(fits):
 
 
 def test_default_scale_is_reported_not_invented(fits):
-    """At the law file's v_0 = 1 m/s and D_c = 0.5 m the fit does not move off the flat
-    start: it says which parameters the data do not separate (never an ok with wrong values)."""
+    """At the law file's v_0 = 1 m/s the fit says which parameters the data do not determine
+    (never an ok with wrong values): from D_c = 0.5 m it did not move off the flat start (not
+    separable); started at the record's scale (0.5 s times its mean speed, docs/identification.md,
+    *The data's units*) it runs D_c onto its lower [fit] bound, a boundary solution."""
     from modelgen.identify.fit import fit_application, prepare
     from modelgen.model import load_model
 
     app, *_ = _record()
     res = fit_application(app, prepare(load_model("hoffmann_ratestate").symbolic.friction_law))
     assert res.status == "non-identifiable"
-    assert "not separable" in res.reason
+    assert "not separable" in res.reason or "on its lower [fit] bound 1e-07: a boundary solution" in res.reason
 
 
 def test_set_refuses_bad_values():

@@ -131,6 +131,13 @@ class PreparedLaw:
     library_error: str = ""
     source: str = ""
     ranges: dict = field(default_factory=dict)     # "coefficient" or measured state -> (lo, hi)
+    #: parameters whose default the user stated (``--set``, :func:`with_values`): in the data's
+    #: units, never mapped by the data's scale (:mod:`.data_scale`)
+    stated: tuple = ()
+    #: parameter -> ``q_data ** e`` of one application's nonlinear fit (:func:`.data_scale.to_data`;
+    #: empty: not mapped), and that ``q_data``
+    scales: dict = field(default_factory=dict)
+    data_scale: float | None = None
 
     def checked_ranges(self) -> list[tuple[str, str, tuple[float, float]]]:
         """(what, column, (lo, hi)) of every measured value the fit checks: the coefficient
@@ -292,7 +299,8 @@ def with_values(law: PreparedLaw, values: dict, option: str = "--set") -> Prepar
         lo, hi = law.bounds.get(name, (-math.inf, math.inf))
         if not lo <= value <= hi:
             raise UserError(f"{option}: {name}={value:g} is outside the law's [fit] bounds [{lo:g}, {hi:g}]")
-    return replace(law, defaults={**law.defaults, **{k: float(v) for k, v in values.items()}})
+    return replace(law, defaults={**law.defaults, **{k: float(v) for k, v in values.items()}},
+                   stated=tuple(dict.fromkeys([*law.stated, *values])))
 
 
 def _weights(values: np.ndarray) -> np.ndarray | None:

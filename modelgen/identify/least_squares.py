@@ -58,6 +58,12 @@ MAX_SUBSTEPS = 16
 #: step, 0.04-0.13 % on two or three sub-steps (0.67-0.81 per step), 0.03-0.13 % at 0.25
 SUBSTEP_RELAXATIONS = 0.25
 
+#: scales ``g`` of the matched quantity at which the defaults' law is tried as a start
+#: (:meth:`_LeastSquares._orbit_start`): half decades over 10^-3..10^3 about the data's scale
+ORBIT = tuple(10.0 ** (k / 2.0) for k in range(-6, 7))
+#: starts whose costs agree to this relative amount are ties (broken towards g = 1)
+ORBIT_TIE = 1e-9
+
 #: node offsets of the output-error window-mean quadrature (:data:`.casadi_law.STENCIL`)
 STENCIL = (-2, -1, 0, 1, 2)
 
@@ -90,9 +96,13 @@ class Transform:
         self.names = tuple(names)
         self.index = [law.params.index(n) for n in self.names]
         self.base = np.array([law.defaults.get(p, 0.0) for p in law.params], dtype=np.float64)
+        #: the data's scale of each free parameter (:mod:`.data_scale`; 1 where not mapped):
+        #: θ is ``log(|p| / scale)`` or ``p / scale``, the same numbers in any units of the data
+        scales = getattr(law, "scales", {}) or {}
+        self.scale = np.array([float(scales.get(n, 1.0)) for n in self.names], dtype=np.float64)
         signs, lo, hi = [], [], []
         declared = getattr(law, "signs", {}) or {}
-        for n in self.names:
+        for n, k in zip(self.names, self.scale):
             b = law.bounds.get(n)
             sign = float(declared.get(n, 0))
             signs.append(sign)
@@ -100,12 +110,12 @@ class Transform:
                 lo.append(-np.inf)
                 hi.append(np.inf)
             elif sign:
-                ends = sorted(np.log(np.abs(b)))
+                ends = sorted(np.log(np.abs(b) / k) if k != 1.0 else np.log(np.abs(b)))
                 lo.append(ends[0])
                 hi.append(ends[1])
             else:
-                lo.append(b[0])
-                hi.append(b[1])
+                lo.append(b[0] / k)
+                hi.append(b[1] / k)
         self.signs = np.array(signs)
         self.lower, self.upper = np.array(lo), np.array(hi)
         # the bounds in value space: exp(log(bound)) can miss a bound by a rounding step
@@ -120,9 +130,13 @@ class Transform:
         out = []
         for n, sign in zip(self.names, self.signs):
             v = float(values[n])
+            k = self.scale[self.names.index(n)]
             if sign:
                 fallback = self.base[self.index[self.names.index(n)]]
-                v = np.log(abs(v)) if np.isfinite(v) and v * sign > 0 else np.log(abs(fallback))
+                v = v if np.isfinite(v) and v * sign > 0 else fallback
+                v = np.log(abs(v) / k) if k != 1.0 else np.log(abs(v))
+            elif k != 1.0:
+                v = v / k
             out.append(v)
         return np.clip(np.array(out, dtype=np.float64), self.lower, self.upper)
 
@@ -131,7 +145,7 @@ class Transform:
         p = (self.base if base is None else base).copy()
         with np.errstate(over="ignore"):
             signed = self.signs != 0            # exp of a signed parameter's log only: 0 * exp(large) is NaN
-            p[self.index] = np.where(signed, self.signs * np.exp(np.where(signed, theta, 0.0)), theta)
+            p[self.index] = np.where(signed, self.signs * np.exp(np.where(signed, theta, 0.0)), theta) * self.scale
         p[self.index] = np.clip(p[self.index], self.value_lower, self.value_upper)
         return p
 
@@ -139,7 +153,7 @@ class Transform:
         """dp/dθ (k,) for the free parameters (1 for the :attr:`linear` columns)."""
         logged = (self.signs != 0) & ~self.linear     # exp of those only: 0 * exp(large) is NaN (and warns)
         with np.errstate(over="ignore"):
-            return np.where(logged, self.signs * np.exp(np.where(logged, theta, 0.0)), 1.0)
+            return np.where(logged, self.signs * np.exp(np.where(logged, theta, 0.0)), 1.0) * self.scale
 
     def stepped_out(self, theta: np.ndarray) -> np.ndarray:
         """(k,) bool: signed parameters whose |p| = exp(θ) is below :data:`STEPPED_OUT`."""
@@ -153,6 +167,15 @@ class _LeastSquares(Estimator):
     def _free(self) -> tuple[str, ...]:
         return tuple(p for p in self.law.params if p not in self.law.fixed)
 
+    def _to_data(self, signals) -> None:
+        """The law mapped to this application's data scale (:func:`.data_scale.to_data`):
+        its defaults as the start, its ``[fit] bounds`` and the solver's coordinates."""
+        from .data_scale import to_data
+
+        self.law = to_data(self.law, signals)
+        if self.law.data_scale is not None:
+            self.diagnostics_["data_scale"] = self.law.data_scale
+
     def _residual(self, theta: np.ndarray, shift=None):  # pragma: no cover - interface
         raise NotImplementedError
 
@@ -161,13 +184,7 @@ class _LeastSquares(Estimator):
         law, opts = self.law, self.options
         free = self._free()
         self.transform_ = Transform(law, free, start)
-        extra = self._extra0()
-        theta0 = np.concatenate([self.transform_.to_theta({n: start.get(n, law.defaults.get(n, 0.0))
-                                                           for n in free}), extra])
-        self.lower_ = np.concatenate([self.transform_.lower, np.full(extra.size, -np.inf)])
-        self.upper_ = np.concatenate([self.transform_.upper, np.full(extra.size, np.inf)])
-        solution = gauss_newton.solve(lambda t: self._residual(t), theta0, self.lower_, self.upper_,
-                                      max_iter=opts.max_iter)
+        solution = self._descend(self._orbit_starts(start, free), free)
         self.solution_ = solution
         self.diagnostics_.update({"gauss_newton_iterations": solution.iterations, "cost": solution.cost,
                                   "converged": solution.converged})
@@ -206,6 +223,80 @@ class _LeastSquares(Estimator):
         self.status_ = "non-identifiable" if blocked else "ok"
         self.reason_ = "; ".join(parts)
         return True
+
+    def _descend(self, starts: list, free: tuple):
+        """Gauss–Newton from each start (name -> value) in turn; the solution of least cost
+        (the first of those within :data:`ORBIT_TIE` of it). Sets ``lower_``, ``upper_`` and,
+        where the fit has them, ``start_params_`` to the start of that solution."""
+        law = self.law
+        best = None
+        for start in starts:
+            if len(starts) > 1 and hasattr(self, "start_params_"):
+                self.start_params_ = start
+            extra = self._extra0()
+            theta0 = np.concatenate([self.transform_.to_theta({n: start.get(n, law.defaults.get(n, 0.0))
+                                                               for n in free}), extra])
+            self.lower_ = np.concatenate([self.transform_.lower, np.full(extra.size, -np.inf)])
+            self.upper_ = np.concatenate([self.transform_.upper, np.full(extra.size, np.inf)])
+            solution = gauss_newton.solve(lambda t: self._residual(t), theta0, self.lower_, self.upper_,
+                                          max_iter=self.options.max_iter)
+            if best is None or solution.cost < best[0].cost * (1.0 - ORBIT_TIE) or not np.isfinite(best[0].cost):
+                best = (solution, start)
+        if len(starts) > 1:
+            if hasattr(self, "start_params_"):
+                self.start_params_ = best[1]
+            self.diagnostics_["orbit_start"] = ", ".join(f"{n}={best[1][n]:.6g}" for n in free
+                                                         if best[1][n] != starts[0][n])
+        return best[0]
+
+    def _orbit_starts(self, start: dict, free: tuple) -> list:
+        """``start``, and the start on the law's similarity orbit that fits the application
+        best where that is another: the parameters started at their (mapped) defaults and
+        carrying a quantity exponent ``e`` scaled together by ``g ** e`` for each ``g`` of
+        :data:`ORBIT` (the defaults' law read at another scale of the quantity), the one of
+        least cost at the start (within :data:`ORBIT_TIE` of it, the one nearest ``g = 1``).
+        Neither is always the better: on Stribeck fits the least-cost start can lie where the
+        characteristic is flat (``v_s`` far below the speeds) and lead onto that plateau, the
+        defaults into another minimum; both are descended (:meth:`_descend`). A start stated by
+        the user, handed over by another fit, or of a law not mapped to the data
+        (:mod:`.data_scale`) is the only one."""
+        from .data_scale import quantity_exponents
+
+        law = self.law
+        exps = quantity_exponents(law) if law.scales else None
+        explicit = {k for k, v in (getattr(self, "start", None) or {}).items() if np.isfinite(v)}
+        moved = [n for n in free if exps and exps.get(n) and n not in law.stated and n not in explicit]
+        if not moved:
+            return [start]
+        found = []
+        for g in ORBIT:
+            candidate = {**start, **{n: start[n] * g ** exps[n] for n in moved}}
+            found.append((self._start_cost(candidate), abs(np.log(g)), candidate))
+        finite = [f for f in found if np.isfinite(f[0])]
+        if not finite:
+            return [start]
+        least = min(f[0] for f in finite)
+        chosen = min((f for f in finite if f[0] <= least * (1.0 + ORBIT_TIE)), key=lambda f: f[1])
+        return [start] if chosen[1] == 0.0 else [start, chosen[2]]
+
+    def _start_cost(self, params: dict) -> float:
+        """½‖r‖² at a candidate start (its free initial states at their start for it)."""
+        held = getattr(self, "start_params_", None)
+        if held is not None:
+            self.start_params_ = params
+        try:
+            theta = np.concatenate([self.transform_.to_theta({n: params[n] for n in self.transform_.names}),
+                                    self._extra0()])
+            with np.errstate(all="ignore"):
+                r, _ = self._residual(theta)
+        finally:
+            if held is not None:
+                self.start_params_ = held
+        r = np.asarray(r, dtype=np.float64)
+        if not (r.size and np.all(np.isfinite(r))):
+            return float("inf")
+        with np.errstate(over="ignore"):     # a candidate far out: an infinite cost, silently
+            return 0.5 * float(r @ r)
 
     def _unidentified(self, free, degenerate, rel, condition) -> tuple[list, list]:
         """The free parameters' indices the fit does not determine, and one sentence per kind:
@@ -336,6 +427,8 @@ class AlgebraicLeastSquares(_LeastSquares):
         output = law.bands[0] if law.bands else next(iter(law.outputs))
         if law.coefficient in law.params and not law.inputs:
             return self._constant(mu_s, output, signals)
+        self._to_data(signals)
+        law = self.law
         self.u_ = np.array([signals.quadratic(law.column(n), opts.tau_inputs) for n in law.inputs])
         y = signals.raw(self.coefficient_column())
         self.observed_ = self.observed(signals)
@@ -610,6 +703,7 @@ class OutputError(_LeastSquares):
         if signals is None:
             return self
         opts = self.options
+        self._to_data(signals)
         mu_s, _ = self._coefficient_statistics(signals)
         stride = max(1, int(round(opts.oe_step / signals.dt))) if opts.oe_step > 0 else 1
         self.stride_ = stride

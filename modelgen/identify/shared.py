@@ -52,12 +52,32 @@ def fit_shared(law, ests: list, max_iter: int = 20) -> None:
     names = usable[next(iter(usable))].transform_.names
     shared_idx = [names.index(p) for p in law.shared]
     thetas = {i: e.solution_.theta.copy() for i, e in usable.items()}
-    shared = np.median(np.array([thetas[i][shared_idx] for i in usable]), axis=0)
-    for i in usable:
-        thetas[i][shared_idx] = shared
+    maps = _common_coordinates(usable, shared_idx)
+    shared = np.median(np.array([(thetas[i][shared_idx] - b) / a for i, (a, b) in maps.items()]), axis=0)
+    for i, (a, b) in maps.items():
+        thetas[i][shared_idx] = a * shared + b
 
-    thetas, parts = _JointProblem(usable, shared_idx, thetas).solve(shared, max_iter)
-    _records(usable, thetas, parts, shared_idx, law)
+    thetas, parts = _JointProblem(usable, shared_idx, thetas, maps).solve(shared, max_iter)
+    _records(usable, thetas, parts, shared_idx, law, maps)
+
+
+def _common_coordinates(ests: dict, shared_idx: list) -> dict:
+    """Application -> ``(a, b)`` (each (k_shared,)) with the application's own coordinates of
+    the shared parameters ``θ_i = a x + b`` in the joint ones ``x``. Each application's fit
+    works in its parameters over its own data's scale (:mod:`.data_scale`: ``log(|p| / k_i)``
+    or ``p / k_i``); ``x`` is over the first application's ``K``: ``b = log(K / k_i)`` for a
+    parameter fitted in logarithms, ``a = K / k_i`` for one fitted as it is (1 and 0 where
+    nothing is mapped)."""
+    first = ests[next(iter(ests))].transform_
+    out = {}
+    for i, est in ests.items():
+        t = est.transform_
+        ratio = first.scale[shared_idx] / t.scale[shared_idx]
+        logged = t.signs[shared_idx] != 0
+        a = np.where(logged, 1.0, ratio)
+        b = np.where(logged & (ratio != 1.0), np.log(ratio), 0.0)
+        out[i] = (a, b)
+    return out
 
 
 class _JointProblem:
@@ -66,11 +86,12 @@ class _JointProblem:
     for :func:`.gauss_newton.solve`, its residual kept in blocks and its damped step by the
     Schur complement."""
 
-    def __init__(self, ests: dict, shared_idx: list, thetas: dict):
+    def __init__(self, ests: dict, shared_idx: list, thetas: dict, maps: dict):
         self.ests, self.shared_idx, self.sizes = ests, shared_idx, {i: thetas[i].size for i in ests}
         self.order = list(ests)
         self.locals = {i: [c for c in range(thetas[i].size) if c not in shared_idx] for i in self.order}
         self.start = thetas
+        self.maps = maps
 
     def unpack(self, x: np.ndarray) -> dict:
         """Application -> its full unknown vector θ_i from the joint ``x``."""
@@ -78,7 +99,8 @@ class _JointProblem:
         out, pos = {}, k
         for i in self.order:
             theta = np.empty(self.sizes[i])
-            theta[self.shared_idx] = x[:k]
+            a, b = self.maps[i]
+            theta[self.shared_idx] = a * x[:k] + b
             theta[self.locals[i]] = x[pos:pos + len(self.locals[i])]
             pos += len(self.locals[i])
             out[i] = theta
@@ -89,7 +111,7 @@ class _JointProblem:
         return np.concatenate([r for r, _ in parts.values()]), _Blocks(parts)
 
     def step(self, r, blocks, lam) -> np.ndarray:
-        steps = _schur_step(blocks.parts, self.shared_idx, lam)
+        steps = _schur_step(in_common(blocks.parts, self.shared_idx, self.maps), self.shared_idx, lam)
         return np.concatenate([steps[self.order[0]][self.shared_idx]] + [steps[i][self.locals[i]] for i in self.order])
 
     def solve(self, shared: np.ndarray, max_iter: int) -> tuple[dict, dict]:
@@ -108,6 +130,20 @@ class _Blocks:
 
     def finite(self) -> bool:
         return all(np.all(np.isfinite(J)) for _, J in self.parts.values())
+
+
+def in_common(parts: dict, shared_idx: list, maps: dict) -> dict:
+    """``parts`` (application -> (r, J)) with the shared columns of each J in the joint
+    coordinates (``dr/dx = a dr/dθ_i``, :func:`_common_coordinates`); as they are where every
+    ``a`` is 1."""
+    if all(np.all(maps[i][0] == 1.0) for i in parts):
+        return parts
+    out = {}
+    for i, (r, J) in parts.items():
+        J = np.array(J, dtype=np.float64)
+        J[:, shared_idx] = J[:, shared_idx] * maps[i][0]
+        out[i] = (r, J)
+    return out
 
 
 def _schur_step(parts, shared_idx, lam) -> dict:
@@ -167,15 +203,22 @@ def shared_covariance(ests: dict, parts: dict, shared_idx: list, rcond: float = 
     return cov
 
 
-def _records(ests, thetas, parts, shared_idx, law) -> None:
+def _records(ests, thetas, parts, shared_idx, law, maps) -> None:
     """The joint solution written into each application's estimator (parameters, bands,
-    diagnostics ``shared`` and ``se_shared_<p>``)."""
-    cov_shared = shared_covariance(ests, parts, shared_idx, ests[next(iter(ests))].options.rcond)
+    diagnostics ``shared`` and ``se_shared_<p>``); ``cov_shared`` is of the joint coordinates
+    (:func:`_common_coordinates`), each application's own ones ``a`` times theirs."""
+    cov_shared = shared_covariance(ests, in_common(parts, shared_idx, maps), shared_idx,
+                                   ests[next(iter(ests))].options.rcond)
+    first = next(iter(ests))
+    index = [law.params.index(p) for p in law.shared]
+    # one value for every application: each one's own coordinates can round it differently
+    common = ests[first].transform_.full(thetas[first][:len(ests[first].transform_.names)])[index]
     for i, est in ests.items():
         theta = thetas[i]
         est.solution_ = gauss_newton.Solution(theta, *parts[i], 0.5 * float(parts[i][0] @ parts[i][0]), 0, True,
                                               "joint fit of shared parameters")
         p = est.transform_.full(theta[:len(est.transform_.names)])
+        p[index] = common
         est.params_ = dict(zip(law.params, p.tolist()))
         est.bands_ = {}
         if hasattr(est, "_finish"):
@@ -184,12 +227,13 @@ def _records(ests, thetas, parts, shared_idx, law) -> None:
             est.fitted_ = est._curve(p)
             est._band(est.signals_.tvr(est.coefficient_column(), est.options.alpha_mu, est.options.tvr_tol)[0],
                       est.fitted_, law.bands[0], est.signals_)
-        factor = est.transform_.jacobian_factor(theta[:len(est.transform_.names)])[shared_idx]
+        a = maps[i][0]
+        factor = est.transform_.jacobian_factor(theta[:len(est.transform_.names)])[shared_idx] * a
         est.diagnostics_["shared"] = ", ".join(law.shared)
         for j, name in enumerate(law.shared):
             est.diagnostics_[f"se_shared_{name}"] = float(np.sqrt(abs(cov_shared[j, j])) * abs(factor[j]))
         if est.status_ == "ok":
-            _joint_covariance(est, theta, parts[i], shared_idx, cov_shared)
+            _joint_covariance(est, theta, parts[i], shared_idx, cov_shared * a[:, None] * a[None, :])
 
 
 def _joint_covariance(est, theta: np.ndarray, part: tuple, shared_idx: list, cov_shared: np.ndarray) -> None:
