@@ -38,7 +38,6 @@ from ..data.validate import READER_COLUMNS
 from ..errors import ApplicationFailure, UserError
 from . import adequacy, admissible, slow_misfit
 from .base import ApplicationFit, Estimator, FitOptions, PreparedLaw, Signals, failed, flag_bounds, prepare
-from .data_scale import to_data
 from .equation_error import BatchRefit, EquationError
 from .least_squares import AlgebraicLeastSquares, OutputError
 from .shared import fit_shared
@@ -177,10 +176,8 @@ def _fitted(app, prepared: PreparedLaw, opts: FitOptions, signals: Signals) -> E
         est = _refined(app, prepared, opts, signals, est)
     elif strategy == "equation-error" and usable and _bias_limited(est, prepared, opts):
         est = _refined(app, prepared, opts, signals, est)
-    if strategy == "equation-error" and usable and prepared.bounds:
-        bounded = to_data(prepared, signals)        # the [fit] bounds at the data's scale
-        if _outside_bounds(bounded, est.params_):
-            est = _bounded(app, bounded, opts, signals, est)
+    if strategy == "equation-error" and usable and _outside_bounds(prepared, est.params_):
+        est = _bounded(app, prepared, opts, signals, est)
     _require_finite(est)
     flag_bounds(est)
     return est

@@ -242,9 +242,9 @@ class _LeastSquares(Estimator):
                                           max_iter=self.options.max_iter)
             if best is None or solution.cost < best[0].cost * (1.0 - ORBIT_TIE) or not np.isfinite(best[0].cost):
                 best = (solution, start)
-        if len(starts) > 1:
-            if hasattr(self, "start_params_"):
-                self.start_params_ = best[1]
+        if len(starts) > 1 and hasattr(self, "start_params_"):
+            self.start_params_ = best[1]
+        if best[1] is not starts[0]:
             self.diagnostics_["orbit_start"] = ", ".join(f"{n}={best[1][n]:.6g}" for n in free
                                                          if best[1][n] != starts[0][n])
         return best[0]
