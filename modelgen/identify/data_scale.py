@@ -52,7 +52,7 @@ def typical_quantity(law, signals) -> float | None:
     of the magnitude); None when the law declares no ``[similarity]`` or it is not positive.
     Not the median: an application whose holds outlast its slides has the median speed of
     its holds (slide-hold-slide with 100 s holds: 0.44 mm/s of sensor noise, against a
-    mean of 0.3 m/s)."""
+    mean of 0.26 m/s)."""
     from ..data import scaling
 
     if quantity_exponents(law) is None:
