@@ -34,8 +34,10 @@ The reduced evaluator solves, batched over sets, the first-order form
          [-M_r^{-1}(K_r - g_r c_u N_r), -M_r^{-1}(D_r - g_r c_u S_r), M_r^{-1} g_r c_s],
          [B N_r, B S_r, A_law]]
 
-with LAPACK (``numpy.linalg.eigvals`` on stacked matrices; the project's small-matrix C
-kernel ``mg_eigvals_batch`` when ``2d + n_states <= 16``). Where the projected mass is
+with LAPACK (balancing, Hessenberg reduction and the double-shift QR ``dlahqr`` per matrix,
+:mod:`modelgen.fe.hqr`, at 75 to 256 states; ``numpy.linalg.eigvals`` on stacked matrices
+otherwise; the project's small-matrix C kernel ``mg_eigvals_batch`` when
+``2d + n_states <= 16``). Where the projected mass is
 singular (``σ_min/σ_max < 1e-12``) that set is solved as the generalized companion
 pencil by QZ instead.
 """
@@ -243,6 +245,11 @@ class ReducedEvaluator(MatrixEvaluator):
     #: LAPACK for the rest); False: LAPACK's every eigenvalue of every set (the previous
     #: implementation, kept as the reference)
     continuation = True
+    #: True: the eigenvalues of a set that the continuation does not take by LAPACK's
+    #: balancing, Hessenberg reduction and double-shift QR (:mod:`modelgen.fe.hqr`, 1.1-1.6x
+    #: ``dgeev`` at 100-250 states); False: ``numpy.linalg.eigvals`` (``dgeev``, the previous
+    #: implementation, kept as the reference). The compression's eigenvectors keep ``dgeev``.
+    hqr = True
 
     def __init__(self, model, basis: Basis, region=None):
         super().__init__(model, region)
@@ -418,7 +425,7 @@ class ReducedEvaluator(MatrixEvaluator):
             values, Y = np.linalg.eig(A[ok])
             return [Y[row, :self.d][:, in_region(values[row], region) & (values[row].imag >= 0)]
                     for row in range(ok.size)]
-        lam_all = self._eigvals(A[ok])
+        lam_all = self._eigvals(A[ok], qr=False)  # dgeev: the compressed bases as they were, bitwise
         rng = np.random.default_rng(0)
         out = []
         for row, i in enumerate(ok):
@@ -539,12 +546,12 @@ class ReducedEvaluator(MatrixEvaluator):
                 singular[rows] = True
                 continue
             cr = c[:, rows]
-            A[rows, d:2 * d, :d] = (cr[self.slices["K"]].T @ pre[0]).reshape(-1, d, d)
-            A[rows, d:2 * d, d:2 * d] = (cr[self.slices["D"]].T @ pre[1]).reshape(-1, d, d)
+            A[rows, d:2 * d, :d] = _combination(cr[self.slices["K"]], pre[0]).reshape(-1, d, d)
+            A[rows, d:2 * d, d:2 * d] = _combination(cr[self.slices["D"]], pre[1]).reshape(-1, d, d)
             if self.system.coupled:
                 def rows_of(key, cr=cr):
                     data, where = self.vector_terms[key]
-                    return cr[where].T @ data
+                    return _combination(cr[where], data)
 
                 inputs = self.system.spec.law.inputs
                 n = rows.size
@@ -552,7 +559,7 @@ class ReducedEvaluator(MatrixEvaluator):
                     np.zeros((n, 0, d))
                 Sr = np.stack([rows_of((q, "velocity")) for q in inputs], axis=1) if inputs else np.zeros((n, 0, d))
                 _, where = self.vector_terms["force"]
-                h = cr[where].T @ pre[2]  # M_r^{-1} g per set (n, d)
+                h = _combination(cr[where], pre[2])  # M_r^{-1} g per set (n, d)
                 c_u = law.c_u[rows][:, None, :]
                 A[rows, d:2 * d, :d] += h[:, :, None] * (c_u @ Nr)
                 A[rows, d:2 * d, d:2 * d] += h[:, :, None] * (c_u @ Sr)
@@ -677,6 +684,9 @@ class ReducedEvaluator(MatrixEvaluator):
 
         d, m = self.d, A.shape[1]
         out: list = [None] * A.shape[0]
+        self._counts.append((A.shape[0], 0))
+        if A.shape[0] < 2 * GROUP:  # no group can form (one point per call): LAPACK, without the grouping's cost
+            return out
         cM = c[self.slices["M"]]
         keys, inverse = np.unique(cM.T, axis=0, return_inverse=True)
         inverse = np.reshape(inverse, -1)
@@ -691,7 +701,6 @@ class ReducedEvaluator(MatrixEvaluator):
             for i, v in zip(rows, values):
                 out[i] = v
             self._counts.append((0, stats["accepted"]))  # list.append: safe from the block threads
-        self._counts.append((A.shape[0], 0))
         return out
 
     def _tracked_rows(self, A: np.ndarray, key: np.ndarray, region, factors=None) -> list:
@@ -701,8 +710,11 @@ class ReducedEvaluator(MatrixEvaluator):
         ``(terms, U, V, which)`` of :meth:`_law_factors`), or, without factors, taken from
         the matrices themselves; ``key`` (k, N): the coefficients and parameters that order
         the sets."""
-        from .continuation import region_eigenvalues
+        from .continuation import MIN_GROUP, region_eigenvalues
 
+        if A.shape[0] < MIN_GROUP:  # no group can form: LAPACK, without ordering the sets
+            self._counts.append((A.shape[0], 0))
+            return [None] * A.shape[0]
         terms = None
         if factors is not None:
             terms, U, V, which = factors
@@ -712,12 +724,19 @@ class ReducedEvaluator(MatrixEvaluator):
         self._counts.append((A.shape[0], stats["accepted"]))
         return values
 
-    def _eigvals(self, A: np.ndarray) -> np.ndarray:
+    def _eigvals(self, A: np.ndarray, qr: bool = True) -> np.ndarray:
+        """Every eigenvalue of the first-order matrices ``A`` (N, m, m): the C kernel up to 16
+        states, else LAPACK's double-shift QR (:mod:`modelgen.fe.hqr`, when :attr:`hqr` and
+        ``qr``), else ``numpy.linalg.eigvals``."""
         if self._kernel is not None:
             a = np.ascontiguousarray(A, dtype=np.float64)
             wr, wi = np.empty(A.shape[:2]), np.empty(A.shape[:2])
             self._kernel(a.shape[0], a.shape[1], a.ctypes.data, wr.ctypes.data, wi.ctypes.data)
             return wr + 1j * wi
+        if qr and self.hqr:
+            from . import hqr
+
+            return hqr.eigenvalues(A)
         return np.linalg.eigvals(A)
 
     def _pencil_eigenvalues(self, P) -> np.ndarray:
@@ -753,6 +772,18 @@ class ReducedEvaluator(MatrixEvaluator):
         region = resolve_region(region, self.region)
         return [lam if np.isnan(lam.real).any() else lam[in_region(lam, open_right(region))]
                 for lam in self.all_eigenvalues(params, progress, region=region)]
+
+
+def _combination(coef: np.ndarray, terms: np.ndarray) -> np.ndarray:
+    """``sum_k coef[k, s] * terms[k]`` per set ``s``: (N, p) from ``coef`` (n_k, N) and ``terms``
+    (n_k, p), summed term by term in one order, so that a set's row is the same to the bit
+    whatever the other sets of the call (a matrix product ``coef.T @ terms`` rounds differently
+    for one set than for a block: M0's first-order matrices differed by 3.6e-11, their max Re by
+    up to 3.5e-10 1/s, between one point per call and the same point in a batch)."""
+    out = np.multiply.outer(coef[0], terms[0]) if len(terms) else np.zeros((coef.shape[1], terms.shape[1]))
+    for k in range(1, len(terms)):
+        out += np.multiply.outer(coef[k], terms[k])
+    return out
 
 
 def _structure_terms(pre, d: int, n_rows: int, m: int) -> np.ndarray:
