@@ -201,46 +201,57 @@ def full_solve(model, repeat: int) -> dict:
             "evaluator": full}
 
 
+OFF_GRID_SEED = 21
+
+
+def off_grid(n: int, seed: int) -> np.ndarray:
+    """``n`` speeds drawn uniformly from [2 pi, 8 pi] (a fixed seed): not the compression's
+    training speeds (2 pi, 3 pi, ..., 8 pi), so that nothing is timed at a point the model
+    was built at."""
+    return np.random.default_rng(seed).uniform(2 * PI, 8 * PI, n)
+
+
 def per_point_times(reduced, repeat: int, batch: int = 40) -> dict:
-    """Median seconds of one set per call and per set of a batch, for the evaluator as it is,
-    for the previous implementation (``once = False``: the operating point and coefficients
-    computed again for the extrapolation check, the order and every block) and for the
-    assembly before it (``fast = False``), interleaved in the same run; the largest max-Re
-    difference of the band's eigenvalues between them."""
-    one = {"Omega": 4 * PI}
-    points = {"Omega": np.linspace(2 * PI, 8 * PI, batch)}
-    variants = {"now": {}, "reference": {"once": False}, "assembly": {"once": False, "fast": False}}
+    """Median wall and process CPU seconds of one set per call (each call another off-grid
+    speed) and per set of a batch of ``batch`` off-grid speeds, for the evaluator as it is and
+    for the previous implementation (``hqr = False``: ``numpy.linalg.eigvals``, LAPACK's
+    ``dgeev``), interleaved in the same run (the order alternated); the largest max-Re
+    difference between them and whether one point per call equals the same point in the batch."""
+    calls = max(3 * repeat, 9)
+    singles = off_grid(calls, OFF_GRID_SEED)
+    points = {"Omega": off_grid(batch, OFF_GRID_SEED + 1)}
+    variants = {"now": True, "reference": False}
     runs = {name: {"one": [], "batched": [], "one_cpu": [], "batched_cpu": []} for name in variants}
-    results = {}
+    results, alone = {}, {name: [] for name in variants}
 
     def clocked(fn):  # wall and process CPU seconds (the CPU time is what a loaded machine leaves alone)
         wall, cpu = time.perf_counter(), time.process_time()
         out = fn()
         return time.perf_counter() - wall, time.process_time() - cpu, out
 
-    def use(settings):
-        reduced.once = settings.get("once", True)
-        reduced.fast = settings.get("fast", True)
-
-    reduced.eigenvalues(one, REGION)  # warm
-    for _ in range(max(3 * repeat, 9)):  # interleaved: all see the same load
-        for name, settings in variants.items():
-            use(settings)
-            wall, cpu, _ = clocked(lambda: reduced.eigenvalues(one, REGION))
+    reduced.eigenvalues({"Omega": singles[0]}, REGION)  # warm
+    for k, omega in enumerate(singles):  # interleaved: both see the same load
+        for name in (("now", "reference") if k % 2 == 0 else ("reference", "now")):
+            reduced.hqr = variants[name]
+            wall, cpu, one = clocked(lambda omega=omega: reduced.eigenvalues({"Omega": omega}, REGION))
             runs[name]["one"].append(wall)
             runs[name]["one_cpu"].append(cpu)
-            wall, cpu, results[name] = clocked(lambda: reduced.eigenvalues(points, REGION))
-            runs[name]["batched"].append(wall / batch)
-            runs[name]["batched_cpu"].append(cpu / batch)
-    use({})
+            alone[name].append(one[0])
+            if k < max(repeat, 3):
+                wall, cpu, results[name] = clocked(lambda: reduced.eigenvalues(points, REGION))
+                runs[name]["batched"].append(wall / batch)
+                runs[name]["batched_cpu"].append(cpu / batch)
+    reduced.hqr = True
+    in_batch = reduced.eigenvalues({"Omega": singles}, REGION)
     out = {name: {key: statistics.median(values) for key, values in r.items()} for name, r in runs.items()}
     out["runs"] = runs
-    out["max_re"] = {name: max(abs(float(a.real.max()) - float(b.real.max()))
-                               for a, b in zip(results["now"], results[name]) if a.size and b.size)
-                     for name in ("reference", "assembly")}
-    out["same"] = all(np.array_equal(a, b) for a, b in zip(results["now"], results["reference"]))
-    out["agree"] = max(float(np.abs(x - y).max() / np.abs(y).max())
-                       for x, y in zip(results["now"], results["assembly"]) if y.size)
+    pairs = list(zip(results["now"], results["reference"])) + list(zip(alone["now"], alone["reference"]))
+    out["max_re"] = max(abs(float(a.real.max()) - float(b.real.max())) for a, b in pairs if a.size and b.size)
+    out["counts"] = all(a.size == b.size for a, b in pairs)
+    out["agree"] = max(float(np.abs(np.sort_complex(a) - np.sort_complex(b)).max() / np.abs(b).max())
+                       for a, b in pairs if b.size)
+    out["alone"] = all(np.array_equal(a, b) for a, b in zip(alone["now"], in_batch))
+    out["omega"] = (float(singles.min()), float(singles.max()))
     return out
 
 
@@ -263,28 +274,30 @@ def speed_reduction(model, full, repeat: int, compress_tol: float = 1e-5) -> dic
               f"{plain['error']:.1e}), {c['n_full']} eigenvalues (missing {c['missing']}, extra {c['extra']}), stable "
               f"full/reduced {c['stable_full']}/{c['stable_reduced']}, max Re {c['max_real_full']:.4f} / "
               f"{c['max_real_reduced']:.4f}")
-    points = {"Omega": np.linspace(2 * PI, 8 * PI, 40)}
+    points = {"Omega": off_grid(40, OFF_GRID_SEED + 1)}
     per_point = statistics.median(timed(lambda: reduced.eigenvalues(points, REGION))[0]
                                   for _ in range(repeat)) / 40
     plain_point = statistics.median(timed(lambda: first.eigenvalues(points, REGION))[0]
                                     for _ in range(repeat)) / 40
     print(f"  reduced time per point {1e3 * per_point:.1f} ms (d = {reduced.d}; {1e3 * plain_point:.1f} ms at "
-          f"d = {first.d}; batch of 40, {reduced.threads} threads)")
+          f"d = {first.d}; batch of 40 off-grid speeds, {reduced.threads} threads)")
     times = per_point_times(reduced, repeat)
-    now, ref, old = times["now"], times["reference"], times["assembly"]
-    runs = {name: ", ".join(f"{1e3 * x:.1f}" for x in times["runs"][name]["one"]) for name in ("now", "reference")}
-    print(f"  one point per call (d = {reduced.d}, second level tol {compress_tol:g}): {1e3 * now['one']:.2f} ms "
-          f"(runs {runs['now']}; previous implementation {1e3 * ref['one']:.2f} ms, runs {runs['reference']}, ratio "
-          f"{ref['one'] / now['one']:.2f}; the assembly before it {1e3 * old['one']:.2f} ms, ratio "
-          f"{old['one'] / now['one']:.2f}); batched {1e3 * now['batched']:.2f} ms per point (previous "
-          f"{1e3 * ref['batched']:.2f} ms, ratio {ref['batched'] / now['batched']:.2f}; the assembly before it "
-          f"{1e3 * old['batched']:.2f} ms); CPU time one point {1e3 * now['one_cpu']:.2f} ms (previous "
-          f"{1e3 * ref['one_cpu']:.2f} ms, ratio {ref['one_cpu'] / now['one_cpu']:.2f}), batched "
-          f"{1e3 * now['batched_cpu']:.2f} ms per point (previous {1e3 * ref['batched_cpu']:.2f} ms, ratio "
-          f"{ref['batched_cpu'] / now['batched_cpu']:.2f}); eigenvalues "
-          f"{'bitwise equal to' if times['same'] else 'DIFFERENT from'} "
-          f"the previous implementation's (max Re to {times['max_re']['reference']:.1e} 1/s), to the earlier "
-          f"assembly's {times['agree']:.1e} relative (max Re to {times['max_re']['assembly']:.1e} 1/s)")
+    now, ref = times["now"], times["reference"]
+    runs = {name: ", ".join(f"{1e3 * x:.1f}" for x in times["runs"][name]["one_cpu"]) for name in ("now", "reference")}
+    print(f"  off-grid points (Omega uniform in [2 pi, 8 pi], seeds {OFF_GRID_SEED} and {OFF_GRID_SEED + 1}; d = "
+          f"{reduced.d}, {reduced.size} states, second level tol {compress_tol:g}), now against the previous "
+          f"implementation (dgeev), interleaved, load {load_average()}:\n"
+          f"    one point per call: wall {1e3 * now['one']:.2f} ms (previous {1e3 * ref['one']:.2f} ms, ratio "
+          f"{ref['one'] / now['one']:.2f}); CPU {1e3 * now['one_cpu']:.2f} ms (runs {runs['now']}) against "
+          f"{1e3 * ref['one_cpu']:.2f} ms (runs {runs['reference']}), ratio {ref['one_cpu'] / now['one_cpu']:.2f}\n"
+          f"    batched, 40 points, {reduced.threads} threads: wall {1e3 * now['batched']:.2f} ms per point (previous "
+          f"{1e3 * ref['batched']:.2f} ms, ratio {ref['batched'] / now['batched']:.2f}); CPU "
+          f"{1e3 * now['batched_cpu']:.2f} ms per point against {1e3 * ref['batched_cpu']:.2f} ms, ratio "
+          f"{ref['batched_cpu'] / now['batched_cpu']:.2f}\n"
+          f"    eigenvalues {'the same count' if times['counts'] else 'DIFFERENT COUNTS'}, within "
+          f"{times['agree']:.1e} of the largest modulus and max Re within {times['max_re']:.1e} 1/s of the previous "
+          f"implementation's; one point per call {'bitwise equal to' if times['alone'] else 'DIFFERENT from'} the "
+          f"same point in a batch")
     return {"time": t_reduce, "reduced": reduced, "first": first, "error": max(c["error"] for c in checks),
             "same": all(c["stable_full"] == c["stable_reduced"] and not c["missing"] for c in checks),
             "per_point": per_point, "times": times}
@@ -599,12 +612,14 @@ def core_rows(args, a, b, c, base) -> list:
     now, ref = b["times"]["now"], b["times"]["reference"]
     rows += [
         (now["one"] <= 0.015 and a["time"] / now["one"] >= 200,
-         f"one reduced point per call: {1e3 * now['one']:.2f} ms, {a['time'] / now['one']:.0f}x the full solve "
-         f"(<= 15 ms, >= 200x; previous implementation {1e3 * ref['one']:.2f} ms in this run, "
-         f"{a['time'] / ref['one']:.0f}x)"),
+         f"one reduced point per call (off-grid speeds): {1e3 * now['one']:.2f} ms, {a['time'] / now['one']:.0f}x "
+         f"the full solve (<= 15 ms, >= 200x; previous implementation {1e3 * ref['one']:.2f} ms in this run, "
+         f"{a['time'] / ref['one']:.0f}x; CPU {1e3 * now['one_cpu']:.2f} against {1e3 * ref['one_cpu']:.2f} ms, ratio "
+         f"{ref['one_cpu'] / now['one_cpu']:.2f})"),
         (now["batched"] <= 0.005,
-         f"batched reduced points: {1e3 * now['batched']:.2f} ms each (<= 5 ms; previous "
-         f"{1e3 * ref['batched']:.2f} ms)"),
+         f"batched reduced points (40 off-grid speeds): {1e3 * now['batched']:.2f} ms each (<= 5 ms; previous "
+         f"{1e3 * ref['batched']:.2f} ms; CPU {1e3 * now['batched_cpu']:.2f} against {1e3 * ref['batched_cpu']:.2f} "
+         f"ms, ratio {ref['batched_cpu'] / now['batched_cpu']:.2f})"),
     ]
     return rows
 
