@@ -56,6 +56,7 @@ from ..parameters import broadcast
 from ..runtime.blas import blas_threads
 from .cea import CEAOptions, companion, finite_pencil_eigenvalues, in_region, open_right, sort_descending
 from .evaluator import MatrixEvaluator, max_real_of, resolve_region
+from .system import unique_rows
 
 CHUNK = 256
 SINGULAR_MASS = 1e-12
@@ -529,7 +530,7 @@ class ReducedEvaluator(MatrixEvaluator):
         N, d, ns = c.shape[1], self.d, self.n_states
         valid = np.flatnonzero(op.valid)
         cM = c[self.slices["M"]][:, valid]
-        keys, inverse = (np.unique(cM.T, axis=0, return_inverse=True) if valid.size
+        keys, inverse = (unique_rows(cM.T) if valid.size
                          else (np.zeros((0, cM.shape[0])), np.zeros(0, int)))
         if keys.shape[0] > max(4, valid.size // 16):
             return self._state_matrices(op, c)

@@ -400,7 +400,7 @@ class _TermChecks:
             return
         rows = coefficients[self.mass_terms].T
         finite = np.isfinite(rows).all(axis=1)
-        unique, inverse = np.unique(rows[finite], axis=0, return_inverse=True)
+        unique, inverse = unique_rows(rows[finite])
         with np.errstate(all="ignore"):
             diagonals = unique @ self.mass_diagonals
         sets, which = np.flatnonzero(finite), np.asarray(inverse).reshape(-1)
@@ -511,6 +511,15 @@ class _TermChecks:
                 patterns[key] = self.unconnected(active)
             if patterns[key]:
                 out[j] = f"{patterns[key]} in M, D and K at {self.at(pm, mu, j)} (P(sigma) is singular)"
+
+
+def unique_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``numpy.unique(rows, axis=0, return_inverse=True)`` (the inverse flat), without its cost
+    for a single row (one parameter set per call: two such calls were 5 % of a reduced M0 point)."""
+    if rows.shape[0] == 1:
+        return rows.copy(), np.zeros(1, dtype=np.intp)
+    unique, inverse = np.unique(rows, axis=0, return_inverse=True)
+    return unique, np.reshape(inverse, -1)
 
 
 def expressions_text(expr) -> str:
