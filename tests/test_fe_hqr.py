@@ -2,6 +2,10 @@
 eigenvalues by continuation, against scipy.linalg.eigvals on mass-spring chains with a friction
 coupling (written here from the equations of motion, not from modelgen's assembly)."""
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 import scipy.linalg
@@ -165,3 +169,18 @@ def test_the_reduced_model_takes_dlahqr_and_one_point_per_call_equals_the_batch(
         reduced.hqr = True
     for b, p in zip(batched, previous):  # dgeev, the previous implementation: the same to rounding
         assert matched(b, p) < 1e-11
+
+
+def test_the_blas_limit_covers_scipys_own_blas_loaded_after_numpy():
+    """numpy and scipy wheels each bundle an OpenBLAS; dlahqr's Hessenberg step runs scipy's. A
+    limit set up before scipy.linalg was loaded left scipy's library at its own thread count."""
+    code = ("import numpy\n"
+            "from modelgen.runtime.blas import blas_threads\n"
+            "with blas_threads(1):\n"
+            "    import scipy.linalg\n"
+            "    from threadpoolctl import threadpool_info\n"
+            "    print(max(i['num_threads'] for i in threadpool_info() if i['user_api'] == 'blas'))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "OPENBLAS_NUM_THREADS": "2"})
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "1"

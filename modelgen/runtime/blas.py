@@ -14,10 +14,14 @@ _CONTROLLER: list = []
 
 def blas_threads(limit: int | None):
     """A context holding BLAS at ``limit`` threads (None: leave the library's setting). The
-    loaded libraries are scanned once per process (a scan reads /proc: about 2 ms)."""
+    loaded libraries are scanned once per process (a scan reads /proc: about 2 ms), after
+    scipy.linalg is imported: numpy and scipy wheels each bundle an OpenBLAS, and a scan made
+    before scipy's was loaded left it unlimited (two threads in ``dgehrd`` made a reduced M0
+    point 12x slower on the loaded machine)."""
     if limit is None:
         return contextlib.nullcontext()
     if not _CONTROLLER:
+        import scipy.linalg  # noqa: F401  loads scipy's own BLAS (its LAPACK runs modelgen.fe.hqr): limited too
         from threadpoolctl import ThreadpoolController
 
         _CONTROLLER.append(ThreadpoolController())
