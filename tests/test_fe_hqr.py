@@ -100,6 +100,7 @@ def test_other_sizes_non_finite_entries_and_failures_go_to_dgeev(monkeypatch):
     small = np.array([first_order(*chain(20, 0.3))])  # 40 states: below hqr.SIZES
     assert np.array_equal(hqr.eigenvalues(small), np.linalg.eigvals(small))
     a = np.array([first_order(*chain(50, 0.3))])
+    assert np.array_equal(hqr.eigenvalues(a[0]), np.linalg.eigvals(a[0]))  # one matrix, not a stack
     bad = a.copy()
     bad[0, 3, 4] = np.nan
     with pytest.raises(np.linalg.LinAlgError):  # as numpy.linalg.eigvals: not a silent NaN

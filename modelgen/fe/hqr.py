@@ -74,7 +74,7 @@ def eigenvalues(A: np.ndarray) -> np.ndarray:
     A = np.asarray(A)
     N, m = A.shape[0], A.shape[-1]
     functions = _lapack()
-    if functions is None or not SIZES[0] <= m <= SIZES[1] or np.iscomplexobj(A):
+    if functions is None or A.ndim != 3 or not SIZES[0] <= m <= SIZES[1] or np.iscomplexobj(A):
         return np.linalg.eigvals(A)
     out = np.empty((N, m), dtype=complex)
     work = _Workspace(m)
