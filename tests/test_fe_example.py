@@ -187,7 +187,9 @@ def test_snapshot_solves_without_condition_numbers_find_the_same_eigenpairs(exam
         for key in ("eigenvalues", "vectors", "found", "residuals", "shifts"):
             np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
         assert a.tolerances.size == b.tolerances.size
-        assert np.isnan(a.tolerances).all() and np.isfinite(b.tolerances).all()
+        # with accuracy the sign-deciding eigenvalues have one (the top one, descending real part);
+        # the sparse path computes no condition number for the others (NaN: not known)
+        assert np.isnan(a.tolerances).all() and np.isfinite(b.tolerances[0])
 
 
 def test_exact_cover_test_agrees_with_dense_sampling():

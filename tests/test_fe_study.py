@@ -137,7 +137,7 @@ def test_the_sensitivity_checks_full_solve_skips_the_condition_numbers(files, mo
     assert accuracy is False and np.isnan(results[0].tolerances).all()
     assert all(a for a, _, _ in calls[:-1])  # the held-back checks keep theirs (the study's tolerance)
     again = model.evaluator().solve_sets(P, stability.region)
-    assert np.isfinite(again[0].tolerances).all()
+    assert np.isfinite(again[0].tolerances[0])          # the sign-deciding top eigenvalue's accuracy
     assert np.array_equal(results[0].eigenvalues, again[0].eigenvalues)
     check = stability.report["sensitivity"][1]["check"]
     assert check["max_real_full"] == float(again[0].eigenvalues.real.max())

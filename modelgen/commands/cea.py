@@ -161,5 +161,12 @@ def _table(name: str, result, region, rows: list[dict], counts: dict, overall: s
                f"{'accuracy':>9}  verdict")
     for row in rows:
         click.echo(f"{row['re']:16.9g} {row['im']:16.9g} {row['frequency_hz']:12.6g} {row['damping_ratio']:10.2e} "
-                   f"{row['backward_error']:9.1e} {row['tolerance']:9.1e}  {row['verdict']}")
+                   f"{row['backward_error']:9.1e} {_accuracy(row['tolerance'])}  {row['verdict']}")
+    if any(math.isnan(row["tolerance"]) for row in rows):
+        click.echo("(accuracy -: not computed, one sparse LU per eigenvalue; it is computed for the eigenvalues "
+                   "that decide the verdict: the largest real parts, and every |Re λ| within 1e8 residual |λ|)")
     click.echo("(--format csv or json: every value at full precision)")
+
+
+def _accuracy(tol: float) -> str:
+    return f"{'-':>9}" if math.isnan(tol) else f"{tol:9.1e}"

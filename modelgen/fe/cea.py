@@ -54,8 +54,10 @@ answer holds a copy trusts only the disc up to that copy.
 **Tolerances and verdicts.** Each eigenvalue gets an absolute accuracy ``τ = 10 κ(λ)
 max(η, 1e-15)`` from its backward error and its condition number ``κ(λ) = (|λ|²‖M‖ +
 |λ|‖D‖ + ‖K‖) ‖x‖ ‖y‖ / |y^H P'(λ) x|`` (y the left eigenvector, by inverse iteration on
-``P(λ)^H``; on the sparse path computed where ``|Re λ|`` is within ``10⁸ η |λ|`` -- the
-modes whose sign could be in doubt -- else taken as ``|λ|``; on the dense path for all).
+``P(λ)^H``, one sparse LU each; on the dense path for all; on the sparse path where ``|Re λ|``
+is within ``10⁸ η |λ|`` -- the modes whose sign could be in doubt -- and for the eigenvalues in
+descending real part up to the first whose sign its accuracy settles: the set's max Re; the
+others' accuracy is not computed, NaN: not known, never a guess).
 A mode with ``|Re λ| <= τ`` is *marginal*: its sign is not known and it is never called
 unstable (:func:`modelgen.fe.stability.classify`).
 
@@ -447,21 +449,33 @@ def _check_regular(pencil: _Pencil) -> None:
 
 
 def tolerances(pencil: _Pencil, lam: np.ndarray, X: np.ndarray, eta: np.ndarray, every: bool = False) -> np.ndarray:
-    """Absolute accuracy (m,) of each eigenvalue (module doc): ``SAFETY * κ(λ) * max(η, ETA_FLOOR)``;
-    ``every``: the condition number of every eigenvalue (small problems), not only candidates."""
+    """Absolute accuracy (m,) of each eigenvalue (module doc): ``SAFETY * κ(λ) * max(η, ETA_FLOOR)``,
+    NaN where the condition number was not computed (not known: never a guess). ``every``: the
+    condition number of every eigenvalue (small problems); else of the candidates (``|Re λ| <=
+    CANDIDATE η |λ|``) and of the eigenvalues in descending real part up to the first one whose
+    sign its accuracy settles (the set's max Re and verdict)."""
     if lam.size == 0:
         return np.empty(0)
     eta = np.maximum(np.nan_to_num(eta, nan=1.0), ETA_FLOOR)
-    kappa = np.abs(lam).astype(float)
-    candidates = np.arange(lam.size) if every else \
-        np.flatnonzero(np.abs(lam.real) <= CANDIDATE * eta * np.maximum(np.abs(lam), 1e-300))
+    tau = np.full(lam.size, np.nan)
     done: dict = {}
-    for i in candidates:
+
+    def accuracy(i: int) -> float:
         key = complex(lam[i].real, abs(lam[i].imag))   # a conjugate pair has one condition number
         if key not in done:
             done[key] = _condition(pencil, lam[i], X[:, i])
-        kappa[i] = max(done[key], kappa[i]) if np.isfinite(done[key]) else np.inf
-    return SAFETY * kappa * eta
+        kappa = max(done[key], abs(lam[i])) if np.isfinite(done[key]) else np.inf
+        tau[i] = SAFETY * kappa * eta[i]
+        return tau[i]
+
+    candidates = np.arange(lam.size) if every else \
+        np.flatnonzero(np.abs(lam.real) <= CANDIDATE * eta * np.maximum(np.abs(lam), 1e-300))
+    for i in candidates:
+        accuracy(int(i))
+    for i in np.argsort(-lam.real, kind="stable"):     # marginal ones (|Re λ| <= τ) leave the sign to the next
+        if abs(lam[i].real) > (accuracy(int(i)) if np.isnan(tau[i]) else tau[i]):
+            break
+    return tau
 
 
 def _left_vector(pencil: _Pencil, lam: complex) -> np.ndarray | None:

@@ -360,7 +360,7 @@ class FEStability:
         started = time.perf_counter()
         self.log(f"{self.model.name}: {P.shape[1]} full solves")
         results = self.full.solve_sets(P, self.region, executor=self.executor)
-        self._check_tolerances = [float(np.max(r.tolerances, initial=0.0)) for r in results]
+        self._check_tolerances = [float(np.max(np.nan_to_num(r.tolerances, nan=0.0), initial=0.0)) for r in results]
         incomplete = 0
         for r, app in zip(results, applications):
             if r.method != "invalid" and not r.complete:
@@ -670,7 +670,8 @@ class _Solved:
     def eigenvalues(self, params, region):
         P = self.full.parameter_array(params)
         results = self.full.solve_sets(P, resolve_region(region, self.full.region), executor=self.executor)
-        self.tolerances = [float(np.max(r.tolerances, initial=0.0)) for r in results if r.method != "invalid"]
+        self.tolerances = [float(np.max(np.nan_to_num(r.tolerances, nan=0.0), initial=0.0)) for r in results
+                           if r.method != "invalid"]     # NaN: an accuracy not computed
         return [r.eigenvalues for r in results]
 
 
