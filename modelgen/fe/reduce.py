@@ -52,11 +52,13 @@ import numpy as np
 from ..errors import UserError
 from ..parameters import broadcast
 from ..runtime.blas import blas_threads
-from .cea import CEAOptions, companion, finite_pencil_eigenvalues, in_region, open_right, sort_descending
+from .cea import CEAOptions, companion, finite_pencil_eigenvalues, in_region, open_right, sort_descending, upper_cover
 from .evaluator import MatrixEvaluator, max_real_of, resolve_region
 
 CHUNK = 256
 SINGULAR_MASS = 1e-12
+#: relative slack of :meth:`ReducedEvaluator.check_region` (rounding of region bounds written out)
+REGION_SLACK = 1e-9
 #: a set's coefficient lies outside the snapshots' range when beyond it by more than this
 #: fraction of the range's largest magnitude (round-off of equal values is inside)
 TRAINED_SLACK = 1e-9
@@ -85,6 +87,8 @@ class Basis:
     #: the snapshot eigenvectors per snapshot point (complex (n, m_i) each), for reuse
     snapshot_vectors: list = field(default_factory=list, repr=False)
     weights: np.ndarray | None = field(default=None, repr=False)
+    #: the region the snapshot solves searched (re_lo, re_hi, im_lo, im_hi); None: not recorded
+    region: tuple | None = None
 
     @property
     def dimension(self) -> int:
@@ -97,7 +101,7 @@ class Basis:
             raise UserError(f"dimension={dimension} outside 1..{sigma.size}", source="reduced")
         d = int(dimension)
         return Basis(self.modes[:, :d], sigma, *truncation_errors(sigma, d), self.points, self.vectors,
-                     dict(self.seconds), self.modes, self.snapshot_vectors, self.weights)
+                     dict(self.seconds), self.modes, self.snapshot_vectors, self.weights, self.region)
 
 
 def truncation_errors(sigma: np.ndarray, d: int) -> tuple[float, float]:
@@ -226,8 +230,13 @@ def _reduce(model, snapshots, region, tol, dimension, options, executor, snapsho
         dof_weights(full, P[:, :1])
     V, sigma, error, energy, modes = pod(vectors, tol, dimension, weights)
     decomposed = time.perf_counter()
+    searched = tuple(float(v) for v in snapshot_region)
+    if reuse is not None and reuse.basis.region is not None:   # both sets of snapshots hold what both searched
+        old = reuse.basis.region
+        searched = (max(old[0], searched[0]), min(old[1], searched[1]), max(old[2], searched[2]),
+                    min(old[3], searched[3]))
     basis = Basis(V, sigma, error, energy, points, int(sum(v.shape[1] for v in vectors)), modes=modes,
-                  snapshot_vectors=vectors, weights=weights)
+                  snapshot_vectors=vectors, weights=weights, region=searched)
     reduced = ReducedEvaluator(model, basis, region)
     basis.seconds = {"snapshots": solved - started, "svd": decomposed - solved,
                      "projection": time.perf_counter() - decomposed}
@@ -371,6 +380,7 @@ class ReducedEvaluator(MatrixEvaluator):
         """
         tol = check_tol(tol)
         region = resolve_region(region, self.region)
+        self.check_region(region)
         started = time.perf_counter()
         P = (snapshot_points(self.parameter_names, self.defaults, points) if not isinstance(points, dict)
              else self.parameter_array(points))
@@ -385,7 +395,7 @@ class ReducedEvaluator(MatrixEvaluator):
                 V, sigma, error, energy, modes = self._pod_in_basis(coordinates, tol)
         seconds = {**self.basis.seconds, "compression": time.perf_counter() - started}
         basis = Basis(V, sigma, error, energy, self.basis.points, int(sum(q.shape[1] for q in coordinates)),
-                      seconds, modes, self.basis.snapshot_vectors, self.basis.weights)
+                      seconds, modes, self.basis.snapshot_vectors, self.basis.weights, self.basis.region)
         basis.first_level = {"dimension": self.d, "error_estimate": self.basis.error_estimate,
                              "vectors": self.basis.vectors, "points": int(P.shape[1])}
         return ReducedEvaluator(self.model, basis, self.region)
@@ -751,8 +761,29 @@ class ReducedEvaluator(MatrixEvaluator):
         """Reduced eigenvalues in the region per set (list of complex arrays, descending real
         part); ``progress`` as for :meth:`all_eigenvalues`."""
         region = resolve_region(region, self.region)
+        self.check_region(region)
         return [lam if np.isnan(lam.real).any() else lam[in_region(lam, open_right(region))]
                 for lam in self.all_eigenvalues(params, progress, region=region)]
+
+    def check_region(self, region) -> None:
+        """Refuse a region reaching beyond the one the snapshot solves searched (Im below or above
+        its band, Re left of its left bound): the basis holds no eigenvector from there, and the
+        projection's eigenvalues there are neither found nor missed modes. A 300-DOF chain reduced
+        over 0-800 rad/s gave 23 eigenvalues where 1500-2500 rad/s holds 36, its max Re -6.05
+        1/s where the full solve has -11.73. (The right bound only limits the search: the
+        reduced model reports every eigenvalue right of it.)"""
+        if self.basis.region is None:
+            return
+        re_lo, _, lo, hi = upper_cover(region)      # real matrices: a band below the axis mirrors one above
+        s_lo, _, s_im_lo, s_im_hi = upper_cover(self.basis.region)
+        slack = REGION_SLACK * max(abs(s_im_lo), abs(s_im_hi), abs(s_lo), 1.0)
+        if re_lo < s_lo - slack or lo < s_im_lo - slack or hi > s_im_hi + slack:
+            shown = ", ".join(f"{v:g}" for v in region)
+            searched = ", ".join(f"{v:g}" for v in self.basis.region)
+            raise UserError(f"region ({shown}) reaches beyond the region its snapshots searched ({searched}): the "
+                            "reduced basis holds no eigenvector from there, so its eigenvalues there are not known; "
+                            "reduce with that region (model.reduced(snapshots, region=...)) or solve in full",
+                            source="reduced")
 
 
 def _structure_terms(pre, d: int, n_rows: int, m: int) -> np.ndarray:
