@@ -48,8 +48,10 @@ imaginary part is round-off: a real eigenvalue is kept once, never mirrored, nev
 dropped). An eigenvalue found twice (by several shifts, or twice by one shift) is kept
 once: copies are the same eigenpair when their eigenvalues agree within 1e-6 relative and
 their eigenvectors are parallel; within such a cluster every eigenvector independent of
-those kept survives (a true multiple eigenvalue keeps its copies). A shift whose own
-answer holds a copy trusts only the disc up to that copy.
+those kept survives (a true multiple eigenvalue keeps its copies). A pair inside another
+shift's trusted disc whose nearest pair there has a parallel eigenvector within 1e-3 relative
+is a copy of it (that shift found every eigenvalue of its disc; :func:`_disc_copies`). A shift
+whose own answer holds a copy trusts only the disc up to that copy.
 
 **Tolerances and verdicts.** Each eigenvalue gets an absolute accuracy ``τ = 10 κ(λ)
 max(η, 1e-15)`` from its backward error and its condition number ``κ(λ) = (|λ|²‖M‖ +
@@ -87,6 +89,9 @@ from . import coverage
 CLUSTER_TOLERANCE = 1e-6
 #: a vector independent of the kept ones of a cluster leaves their span by more than this
 INDEPENDENT = 1e-2
+#: a pair inside another shift's trusted disc is a copy of its nearest pair there within this
+#: (relative) when their eigenvectors are parallel (see _disc_copies)
+COPY_WINDOW = 1e-3
 #: safety factor of the eigenvalue accuracy tau = SAFETY * kappa * eta
 SAFETY = 10.0
 #: backward error floor (rounding of the assembly and of the scaling)
@@ -832,7 +837,8 @@ def _arnoldi(pencil: _Pencil, region, options: CEAOptions, executor=None) -> CEA
     tall = y1 - y0 >= 2 * (x1 - x0)
     shifts, factorizations, centres, radii, gaps, stop = _cover_by_shifts(pencil, rect, centre_re, tall, options,
                                                                           executor)
-    lam, X, eta, _ = _merge([(s.lam, s.X, s.eta) for s in shifts])
+    lam, X, eta, _ = _merge([(s.lam[keep], s.X[:, keep], s.eta[keep])
+                             for s, keep in zip(shifts, _disc_copies(shifts))])
     found = X[:, lam.imag >= 0]
     lam, X, eta = _mirror(lam, X, eta, open_right(region))
     order = sort_descending(lam)
@@ -918,6 +924,42 @@ def _next_shift(gaps, shifts, rect, centre_re, tall, options):
     return sigma, k_next
 
 
+
+
+def _disc_copies(shifts) -> list[np.ndarray]:
+    """Per shift a mask of its eigenpairs to keep: a pair lying inside another shift's trusted
+    disc is a copy of that shift's nearest pair when their eigenvectors are parallel (within
+    :data:`INDEPENDENT`) and their eigenvalues within :data:`COPY_WINDOW` relative, although
+    farther apart than :data:`CLUSTER_TOLERANCE`: every eigenvalue of that disc was found by its
+    shift, so a distinct one would be among its pairs. An ill-conditioned eigenvalue found by two
+    shifts differs between them by more than rounding (a 400-DOF chain with 200 massless DOFs:
+    -0.15455+223.90953i and -0.15481+223.90972i, 1.4e-6 relative, its accuracy 0.08 by the dense
+    QZ, which has it once) and was listed twice. Of two such copies the one with the smaller
+    backward error stays (or the earlier shift's)."""
+    keep = [np.ones(s.lam.size, dtype=bool) for s in shifts]
+    for j, s in enumerate(shifts):
+        for b in range(s.lam.size):
+            keep[j][b] = not any(_copy_in_disc(s, b, t, j < i) for i, t in enumerate(shifts) if i != j)
+    return keep
+
+
+def _copy_in_disc(s: _Shift, b: int, t: _Shift, first: bool) -> bool:
+    """Whether pair ``b`` of shift ``s`` is a copy of a pair of shift ``t`` (:func:`_disc_copies`);
+    ``first``: ``s`` is the earlier shift (it wins a tie)."""
+    lam = s.lam[b]
+    if not t.lam.size or not abs(lam - t.sigma) < t.radius:
+        return False
+    distance = np.abs(t.lam - lam)
+    a = int(np.argmin(distance))
+    size = max(abs(lam), 1e-300)
+    if distance[a] <= CLUSTER_TOLERANCE * size or distance[a] > COPY_WINDOW * size:
+        return False        # the same value (merged later) or no copy
+    x, y = s.X[:, b], t.X[:, a]
+    overlap = abs(np.vdot(x, y)) / max(np.linalg.norm(x) * np.linalg.norm(y), 1e-300)
+    if overlap < math.sqrt(1.0 - INDEPENDENT ** 2):
+        return False
+    mutual = abs(t.lam[a] - s.sigma) < s.radius     # both in the other's disc: the better one stays
+    return not mutual or t.eta[a] < s.eta[b] or (t.eta[a] == s.eta[b] and not first)
 
 
 def _merge(parts):
