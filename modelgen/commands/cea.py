@@ -65,7 +65,7 @@ def command(model, assignments, region, per_shift, max_shifts, fmt, workers, sch
     if not is_matrix_model(loaded):
         raise UserError("cea analyses matrix models (mechanics kind = \"matrices\"); use the Python API "
                         "for symbolic models", source=model)
-    from ..fe.cea import CEAOptions
+    from ..fe.cea import CROWDED_BAND, CEAOptions
     from ..fe.evaluator import resolve_region
     from ..fe.stability import classify
 
@@ -90,7 +90,7 @@ def command(model, assignments, region, per_shift, max_shifts, fmt, workers, sch
     counts = {kind: int(sum(k == kind for k in kinds)) for kind in ("stable", "marginal", "flutter", "divergence")}
     if fmt == "json":
         click.echo(json.dumps(json_safe({"model": loaded.name, "verdict": overall, "complete": bool(result.complete),
-                                       "coverage": result.coverage, "method": result.method,
+                                       "coverage": result.coverage, "reason": result.reason, "method": result.method,
                                        "factorizations": result.factorizations, "solves": result.solves,
                                        "seconds": result.seconds, "counts": counts,
                                        "eigenvalues": rows}), allow_nan=False))
@@ -107,8 +107,11 @@ def command(model, assignments, region, per_shift, max_shifts, fmt, workers, sch
                    "(a band without modes, or matrices in other units than the region's 1/s and rad/s)", err=True)
         raise click.exceptions.Exit(1)
     if not result.complete:
-        click.echo(f"the region is not covered ({100 * result.coverage:.1f} %): eigenvalues may be missing; raise "
-                   f"--per-shift (now {per_shift}) or --max-shifts (now {max_shifts}), or narrow the region", err=True)
+        advice = ("narrow the region, or check the matrices' units (more shifts do not help)"
+                  if result.reason.startswith(CROWDED_BAND) else
+                  f"raise --per-shift (now {per_shift}) or --max-shifts (now {max_shifts}), or narrow the region")
+        click.echo(f"the region is not covered ({100 * result.coverage:.1f} %): {result.reason or 'cover incomplete'}; "
+                   f"eigenvalues may be missing; {advice}", err=True)
         raise click.exceptions.Exit(1)
 
 

@@ -767,6 +767,9 @@ def _first_plan(rect, centre_re: float, tall: bool, options: CEAOptions) -> list
 
 #: shifts after which an incomplete cover counts the band's eigenvalues in advance
 PREDICT_AFTER = 4
+#: how the reason of a cover stopped by the predicted count begins (``modelgen cea`` then does not
+#: advise more shifts)
+CROWDED_BAND = "the band holds about"
 
 
 def predicted_count(pencil: _Pencil, im_lo: float, im_hi: float) -> int | None:
@@ -818,7 +821,7 @@ def _cover_by_shifts(pencil: _Pencil, rect, centre_re: float, tall: bool, option
             counted = True
             count = predicted_count(pencil, y0, y1)
             if count is not None and count > options.max_eigenvalues:
-                stop = (f"the band holds about {count} eigenvalues (inertia count of the undamped symmetric part), "
+                stop = (f"{CROWDED_BAND} {count} eigenvalues (inertia count of the undamped symmetric part), "
                         f"more than max_eigenvalues = {options.max_eigenvalues}: stopped after {factorizations} "
                         "shifts; are the matrices in consistent units, or is the region wider than meant?")
                 break
