@@ -349,7 +349,8 @@ class FEStability:
                                    for kind in ("stable", "marginal", "flutter", "divergence",
                                                 "divergence and flutter", "invalid")}
         self.report["marginal"] = {
-            "tolerance": ("per eigenvalue: 10 κ(λ) η of the full solve (condition number times backward error)"
+            "tolerance": ("per eigenvalue: 10 κ(λ) η of the full solve (condition number times backward error), "
+                          "computed for the eigenvalues that decide the verdict (the others by their sign)"
                           if per_eigenvalue else
                           f"{tolerance[0]:.3g} 1/s: the larger of the reduced model's measured max-Re error at the "
                           "held-back sets and the full solves' own eigenvalue accuracy there"),
