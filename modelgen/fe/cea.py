@@ -48,14 +48,18 @@ imaginary part is round-off: a real eigenvalue is kept once, never mirrored, nev
 dropped). An eigenvalue found twice (by several shifts, or twice by one shift) is kept
 once: copies are the same eigenpair when their eigenvalues agree within 1e-6 relative and
 their eigenvectors are parallel; within such a cluster every eigenvector independent of
-those kept survives (a true multiple eigenvalue keeps its copies). A shift whose own
-answer holds a copy trusts only the disc up to that copy.
+those kept survives (a true multiple eigenvalue keeps its copies). A pair inside another
+shift's trusted disc whose nearest pair there has a parallel eigenvector within 1e-3 relative
+is a copy of it (that shift found every eigenvalue of its disc; :func:`_disc_copies`). A shift
+whose own answer holds a copy trusts only the disc up to that copy.
 
 **Tolerances and verdicts.** Each eigenvalue gets an absolute accuracy ``τ = 10 κ(λ)
 max(η, 1e-15)`` from its backward error and its condition number ``κ(λ) = (|λ|²‖M‖ +
 |λ|‖D‖ + ‖K‖) ‖x‖ ‖y‖ / |y^H P'(λ) x|`` (y the left eigenvector, by inverse iteration on
-``P(λ)^H``; on the sparse path computed where ``|Re λ|`` is within ``10⁸ η |λ|`` -- the
-modes whose sign could be in doubt -- else taken as ``|λ|``; on the dense path for all).
+``P(λ)^H``, one sparse LU each; on the dense path for all; on the sparse path where ``|Re λ|``
+is within ``10⁸ η |λ|`` -- the modes whose sign could be in doubt -- and for the eigenvalues in
+descending real part up to the first whose sign its accuracy settles: the set's max Re; the
+others' accuracy is not computed, NaN: not known, never a guess).
 A mode with ``|Re λ| <= τ`` is *marginal*: its sign is not known and it is never called
 unstable (:func:`modelgen.fe.stability.classify`).
 
@@ -85,6 +89,9 @@ from . import coverage
 CLUSTER_TOLERANCE = 1e-6
 #: a vector independent of the kept ones of a cluster leaves their span by more than this
 INDEPENDENT = 1e-2
+#: a pair inside another shift's trusted disc is a copy of its nearest pair there within this
+#: (relative) when their eigenvectors are parallel (see _disc_copies)
+COPY_WINDOW = 1e-3
 #: safety factor of the eigenvalue accuracy tau = SAFETY * kappa * eta
 SAFETY = 10.0
 #: backward error floor (rounding of the assembly and of the scaling)
@@ -157,7 +164,7 @@ class CEAResult:
     ``eigenvalues`` complex (m,), descending real part; ``vectors`` (n, m) unit 2-norm
     eigenvectors of the QEP (only when requested); ``residuals`` (m,) backward errors of
     the equilibrated QEP; ``tolerances`` (m,) absolute accuracy of each eigenvalue (1/s;
-    |Re λ| <= it: marginal); ``shifts`` complex (s,), ``radii`` (s,) trusted-disc radii
+    |Re λ| <= it: marginal; NaN where it was not computed, see :func:`tolerances`); ``shifts`` complex (s,), ``radii`` (s,) trusted-disc radii
     (0: ARPACK did not converge there); ``coverage`` area fraction of the region covered;
     ``complete`` the exact cover test; ``rejected`` pairs dropped by the residual filter;
     ``found`` (n, f) every accepted eigenvector in the trusted discs with ``Im λ >= 0``,
@@ -447,21 +454,33 @@ def _check_regular(pencil: _Pencil) -> None:
 
 
 def tolerances(pencil: _Pencil, lam: np.ndarray, X: np.ndarray, eta: np.ndarray, every: bool = False) -> np.ndarray:
-    """Absolute accuracy (m,) of each eigenvalue (module doc): ``SAFETY * κ(λ) * max(η, ETA_FLOOR)``;
-    ``every``: the condition number of every eigenvalue (small problems), not only candidates."""
+    """Absolute accuracy (m,) of each eigenvalue (module doc): ``SAFETY * κ(λ) * max(η, ETA_FLOOR)``,
+    NaN where the condition number was not computed (not known: never a guess). ``every``: the
+    condition number of every eigenvalue (small problems); else of the candidates (``|Re λ| <=
+    CANDIDATE η |λ|``) and of the eigenvalues in descending real part up to the first one whose
+    sign its accuracy settles (the set's max Re and verdict)."""
     if lam.size == 0:
         return np.empty(0)
     eta = np.maximum(np.nan_to_num(eta, nan=1.0), ETA_FLOOR)
-    kappa = np.abs(lam).astype(float)
-    candidates = np.arange(lam.size) if every else \
-        np.flatnonzero(np.abs(lam.real) <= CANDIDATE * eta * np.maximum(np.abs(lam), 1e-300))
+    tau = np.full(lam.size, np.nan)
     done: dict = {}
-    for i in candidates:
+
+    def accuracy(i: int) -> float:
         key = complex(lam[i].real, abs(lam[i].imag))   # a conjugate pair has one condition number
         if key not in done:
             done[key] = _condition(pencil, lam[i], X[:, i])
-        kappa[i] = max(done[key], kappa[i]) if np.isfinite(done[key]) else np.inf
-    return SAFETY * kappa * eta
+        kappa = max(done[key], abs(lam[i])) if np.isfinite(done[key]) else np.inf
+        tau[i] = SAFETY * kappa * eta[i]
+        return tau[i]
+
+    candidates = np.arange(lam.size) if every else \
+        np.flatnonzero(np.abs(lam.real) <= CANDIDATE * eta * np.maximum(np.abs(lam), 1e-300))
+    for i in candidates:
+        accuracy(int(i))
+    for i in np.argsort(-lam.real, kind="stable"):     # marginal ones (|Re λ| <= τ) leave the sign to the next
+        if abs(lam[i].real) > (accuracy(int(i)) if np.isnan(tau[i]) else tau[i]):
+            break
+    return tau
 
 
 def _left_vector(pencil: _Pencil, lam: complex) -> np.ndarray | None:
@@ -748,6 +767,9 @@ def _first_plan(rect, centre_re: float, tall: bool, options: CEAOptions) -> list
 
 #: shifts after which an incomplete cover counts the band's eigenvalues in advance
 PREDICT_AFTER = 4
+#: how the reason of a cover stopped by the predicted count begins (``modelgen cea`` then does not
+#: advise more shifts)
+CROWDED_BAND = "the band holds about"
 
 
 def predicted_count(pencil: _Pencil, im_lo: float, im_hi: float) -> int | None:
@@ -799,7 +821,7 @@ def _cover_by_shifts(pencil: _Pencil, rect, centre_re: float, tall: bool, option
             counted = True
             count = predicted_count(pencil, y0, y1)
             if count is not None and count > options.max_eigenvalues:
-                stop = (f"the band holds about {count} eigenvalues (inertia count of the undamped symmetric part), "
+                stop = (f"{CROWDED_BAND} {count} eigenvalues (inertia count of the undamped symmetric part), "
                         f"more than max_eigenvalues = {options.max_eigenvalues}: stopped after {factorizations} "
                         "shifts; are the matrices in consistent units, or is the region wider than meant?")
                 break
@@ -818,7 +840,8 @@ def _arnoldi(pencil: _Pencil, region, options: CEAOptions, executor=None) -> CEA
     tall = y1 - y0 >= 2 * (x1 - x0)
     shifts, factorizations, centres, radii, gaps, stop = _cover_by_shifts(pencil, rect, centre_re, tall, options,
                                                                           executor)
-    lam, X, eta, _ = _merge([(s.lam, s.X, s.eta) for s in shifts])
+    lam, X, eta, _ = _merge([(s.lam[keep], s.X[:, keep], s.eta[keep])
+                             for s, keep in zip(shifts, _disc_copies(shifts))])
     found = X[:, lam.imag >= 0]
     lam, X, eta = _mirror(lam, X, eta, open_right(region))
     order = sort_descending(lam)
@@ -904,6 +927,42 @@ def _next_shift(gaps, shifts, rect, centre_re, tall, options):
     return sigma, k_next
 
 
+
+
+def _disc_copies(shifts) -> list[np.ndarray]:
+    """Per shift a mask of its eigenpairs to keep: a pair lying inside another shift's trusted
+    disc is a copy of that shift's nearest pair when their eigenvectors are parallel (within
+    :data:`INDEPENDENT`) and their eigenvalues within :data:`COPY_WINDOW` relative, although
+    farther apart than :data:`CLUSTER_TOLERANCE`: every eigenvalue of that disc was found by its
+    shift, so a distinct one would be among its pairs. An ill-conditioned eigenvalue found by two
+    shifts differs between them by more than rounding (a 400-DOF chain with 200 massless DOFs:
+    -0.15455+223.90953i and -0.15481+223.90972i, 1.4e-6 relative, its accuracy 0.08 by the dense
+    QZ, which has it once) and was listed twice. Of two such copies the one with the smaller
+    backward error stays (or the earlier shift's)."""
+    keep = [np.ones(s.lam.size, dtype=bool) for s in shifts]
+    for j, s in enumerate(shifts):
+        for b in range(s.lam.size):
+            keep[j][b] = not any(_copy_in_disc(s, b, t, j < i) for i, t in enumerate(shifts) if i != j)
+    return keep
+
+
+def _copy_in_disc(s: _Shift, b: int, t: _Shift, first: bool) -> bool:
+    """Whether pair ``b`` of shift ``s`` is a copy of a pair of shift ``t`` (:func:`_disc_copies`);
+    ``first``: ``s`` is the earlier shift (it wins a tie)."""
+    lam = s.lam[b]
+    if not t.lam.size or not abs(lam - t.sigma) < t.radius:
+        return False
+    distance = np.abs(t.lam - lam)
+    a = int(np.argmin(distance))
+    size = max(abs(lam), 1e-300)
+    if distance[a] <= CLUSTER_TOLERANCE * size or distance[a] > COPY_WINDOW * size:
+        return False        # the same value (merged later) or no copy
+    x, y = s.X[:, b], t.X[:, a]
+    overlap = abs(np.vdot(x, y)) / max(np.linalg.norm(x) * np.linalg.norm(y), 1e-300)
+    if overlap < math.sqrt(1.0 - INDEPENDENT ** 2):
+        return False
+    mutual = abs(t.lam[a] - s.sigma) < s.radius     # both in the other's disc: the better one stays
+    return not mutual or t.eta[a] < s.eta[b] or (t.eta[a] == s.eta[b] and not first)
 
 
 def _merge(parts):

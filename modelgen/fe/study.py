@@ -349,7 +349,8 @@ class FEStability:
                                    for kind in ("stable", "marginal", "flutter", "divergence",
                                                 "divergence and flutter", "invalid")}
         self.report["marginal"] = {
-            "tolerance": ("per eigenvalue: 10 κ(λ) η of the full solve (condition number times backward error)"
+            "tolerance": ("per eigenvalue: 10 κ(λ) η of the full solve (condition number times backward error), "
+                          "computed for the eigenvalues that decide the verdict (the others by their sign)"
                           if per_eigenvalue else
                           f"{tolerance[0]:.3g} 1/s: the larger of the reduced model's measured max-Re error at the "
                           "held-back sets and the full solves' own eigenvalue accuracy there"),
@@ -360,7 +361,7 @@ class FEStability:
         started = time.perf_counter()
         self.log(f"{self.model.name}: {P.shape[1]} full solves")
         results = self.full.solve_sets(P, self.region, executor=self.executor)
-        self._check_tolerances = [float(np.max(r.tolerances, initial=0.0)) for r in results]
+        self._check_tolerances = [float(np.max(np.nan_to_num(r.tolerances, nan=0.0), initial=0.0)) for r in results]
         incomplete = 0
         for r, app in zip(results, applications):
             if r.method != "invalid" and not r.complete:
@@ -670,7 +671,8 @@ class _Solved:
     def eigenvalues(self, params, region):
         P = self.full.parameter_array(params)
         results = self.full.solve_sets(P, resolve_region(region, self.full.region), executor=self.executor)
-        self.tolerances = [float(np.max(r.tolerances, initial=0.0)) for r in results if r.method != "invalid"]
+        self.tolerances = [float(np.max(np.nan_to_num(r.tolerances, nan=0.0), initial=0.0)) for r in results
+                           if r.method != "invalid"]     # NaN: an accuracy not computed
         return [r.eigenvalues for r in results]
 
 
