@@ -164,8 +164,9 @@ class CEAResult:
     ``eigenvalues`` complex (m,), descending real part; ``vectors`` (n, m) unit 2-norm
     eigenvectors of the QEP (only when requested); ``residuals`` (m,) backward errors of
     the equilibrated QEP; ``tolerances`` (m,) absolute accuracy of each eigenvalue (1/s;
-    |Re λ| <= it: marginal; NaN where it was not computed, see :func:`tolerances`); ``shifts`` complex (s,), ``radii`` (s,) trusted-disc radii
-    (0: ARPACK did not converge there); ``coverage`` area fraction of the region covered;
+    |Re λ| <= it: marginal; NaN where it was not computed, see :func:`tolerances`);
+    ``shifts`` complex (s,), ``radii`` (s,) trusted-disc radii (0: ARPACK did not converge there);
+    ``coverage`` area fraction of the region covered;
     ``complete`` the exact cover test; ``rejected`` pairs dropped by the residual filter;
     ``found`` (n, f) every accepted eigenvector in the trusted discs with ``Im λ >= 0``,
     inside the region or not (only with vectors; the snapshots of the reduction).
