@@ -463,8 +463,16 @@ def _ids(values, row0: int, path: Path, col: str) -> np.ndarray:
     if low.any():
         k = int(np.flatnonzero(low)[0])
         raise DataFileError(f"application id {int(ids[k])} at row {row0 + k + 1} "
-                            f"(ids are integers >= 1)", source=str(path))
+                            f"(ids are integers >= 1{_low_id_hint(path)})", source=str(path))
     return ids
+
+
+def _low_id_hint(path: Path) -> str:
+    """The way on for ids counted from 0 (or below): a profile renumbers a text export's ids."""
+    if Path(path).suffix.lower() in (".parquet", ".pq"):
+        return "; number the applications 1, 2, ... in the order they were run"
+    return ("; a file counted from 0 is read through a reading profile with [applications] split = \"column\", "
+            "which numbers the applications 1, 2, ... in file order, docs/data.md")
 
 
 def _float_ids(ids: np.ndarray, row0: int, path: Path) -> np.ndarray:
