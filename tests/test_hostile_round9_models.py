@@ -270,17 +270,22 @@ def test_the_fits_steady_start_is_the_root_where_the_law_relaxes(tmp_path):
     assert sim["z"][0] == pytest.approx(3.0, rel=1e-10)
 
 
-def test_the_fits_steady_start_is_nan_where_the_rootfinder_stops_on_a_tail(tmp_path):
-    """No closed form (tanh): casadi's rootfinder (from z = 1, error_on_fail off) stopped on the
-    flat tail of z' = -a (z + tanh(z)/2 - z2 v_r)/(1 + (z - z2 v_r)^4), at z = -13158 for z2 = 5
-    (the root is 4.5001, brentq), and the fits started there. Such a point is no steady state
-    (its full Newton step is not small): the start is NaN now; near the root it is the root."""
+def test_the_fits_steady_start_is_the_relaxing_root_beyond_the_tail(tmp_path):
+    """No closed form (tanh): casadi's rootfinder from z = 1 stopped on the flat tail of
+    z' = -a (z + tanh(z)/2 - z2 v_r)/(1 + (z - z2 v_r)^4) once z2 v_r exceeded about 1.5 (at
+    z = -13158 for z2 = 5; the root is 4.5001, brentq), and the start was NaN there: an
+    output-error fit could not visit z2 > 1.5 and stopped at that edge. Newton now starts
+    where the law's own rates lead from 1 (casadi_law._relaxed): the root for every z2 v_r
+    tried (a point that is no root stays NaN: the root test after Newton is unchanged)."""
     from scipy.optimize import brentq
 
     from modelgen.identify import casadi_law
 
     law = _unmeasured_law(tmp_path, "-a*(z + 0.5*tanh(z) - z2*v_r)/(1 + (z - z2*v_r)**4) + 0*z1", z2=1.2)
     fits = casadi_law.compiled(law, measured_states=(), free_states=())
-    root = brentq(lambda x: x + 0.5 * np.tanh(x) - 1.2, -10, 10)
-    assert fits.initial_state([0.3, 0.05, 2.0, 0.2, 1.2], [], [], [1.0]) == pytest.approx([root], rel=1e-10)
-    assert np.isnan(fits.initial_state([0.3, 0.05, 2.0, 0.2, 5.0], [], [], [1.0])).all()
+    for z2 in (1.2, 2.0, 5.0, 20.0, -7.0):
+        for v in (0.2, 1.0, 4.0):
+            root = brentq(lambda x, s=z2 * v: x + 0.5 * np.tanh(x) - s, -200, 200)
+            got = fits.initial_state([0.3, 0.05, 2.0, 0.2, z2], [], [], [v])
+            assert got == pytest.approx([root], rel=1e-10, abs=1e-12), (z2, v)
+

@@ -80,6 +80,30 @@ def to_casadi(expr, symbols: dict):
     raise NotImplementedError(f"no casadi counterpart for {expr.func.__name__} in {expr}")
 
 
+
+#: pseudo-time steps of the relaxation that starts the steady-state Newton
+#: (:func:`_relaxed`): from 1e-2 growing by 10^0.25 to 1e8, then held there
+RELAX_STEPS = tuple(10.0 ** min(-2.0 + 0.25 * k, 8.0) for k in range(56))
+
+
+def _relaxed(flow: ca.Function, others, n: int):
+    """The states (n,) reached from 1 by following the law's own rates at fixed inputs and
+    parameters, ``x += h r / (1 + h |dr_i/dx_i|)`` per state over :data:`RELAX_STEPS`: small
+    ``h`` follows the flow, large ``h`` is the diagonal Newton step where the law relaxes
+    (``dr/dx < 0``) and a step limited to ``r / |dr/dx|`` along the flow where it does not
+    (a flat tail, where Newton from 1 runs away: ``z' = -a (z + tanh(z)/2 - z2 v_r)/(1 + (z -
+    z2 v_r)^4)`` at ``z2 v_r`` above about 1.5). A step that is not finite is not taken. The
+    guess of the steady-state Newton, whose root test decides (its sensitivity does not pass
+    through the guess)."""
+    x = ca.DM.ones(n)
+    for h in RELAX_STEPS:
+        r, d = flow(x, others)
+        trial = x + h * r / (1 + h * ca.fabs(d))
+        total = ca.sum1(trial)
+        x = ca.if_else(ca.logic_and(total == total, ca.fabs(total) < ca.inf), trial, x)
+    return x
+
+
 class CasadiLaw:
     """casadi functions of one friction law.
 
@@ -148,11 +172,15 @@ class CasadiLaw:
         others = ca.vertcat(p, u, *[known[n] for n in sorted(known)])
         g = ca.Function("g", [w, others], [residual])
         solver = ca.rootfinder("steady", "newton", g, {"error_on_fail": False})
-        guess = ca.DM.ones(len(unknown))
+        # Newton from the law's relaxed state: its own dynamics followed from 1 (below), so
+        # the start is the root the law relaxes to for any parameters, not only near 1
+        jacobian = ca.jacobian(residual, w)
+        guess = _relaxed(ca.Function("flow", [w, others], [residual, ca.diag(jacobian)]), others,
+                         len(unknown))
         solved = solver(guess, others)
         # error_on_fail=False returns where Newton stopped: it is a steady state only where the
         # full Newton step there vanishes (a root, not an asymptote: modelgen.lawsim.steady's rule)
-        step = ca.solve(ca.jacobian(residual, w), residual)
+        step = ca.solve(jacobian, residual)
         step = ca.Function("step", [w, others], [step])(solved, others)
         root = ca.norm_inf(step) <= ROOT_STEP_TOLERANCE * (1 + ca.norm_inf(solved))
         solved = ca.if_else(root, solved, ca.DM.nan(len(unknown)))
