@@ -147,6 +147,13 @@ class Transform:
             return (self.signs != 0) & (np.exp(np.minimum(theta, 0.0)) < STEPPED_OUT)
 
 
+#: a fit is at the edge of the evaluable region (:meth:`_LeastSquares._at_edge`) when its
+#: undamped Gauss–Newton step is longer than this many standard errors of a parameter and
+#: the residual is not finite at one of the fractions EDGE_PROBES of that step
+EDGE_STEP_SE = 1.0
+EDGE_PROBES = (1.0, 0.5, 0.25, 0.125, 0.0625)
+
+
 class _LeastSquares(Estimator):
     """Shared machinery: transform, solve, covariance, identifiability, status."""
 
@@ -205,7 +212,46 @@ class _LeastSquares(Estimator):
                                   [law.params.index(free[i]) for i in blocked])
         self.status_ = "non-identifiable" if blocked else "ok"
         self.reason_ = "; ".join(parts)
+        self._at_edge(solution, cov_theta)
         return True
+
+    def _at_edge(self, solution, cov_theta: np.ndarray) -> None:
+        """A fit stopped where the objective cannot be evaluated just beyond it is not an
+        optimum: the undamped Gauss–Newton step from the solution moves a parameter by more
+        than :data:`EDGE_STEP_SE` of its standard errors and the residual is not finite at
+        some point of that step (:data:`EDGE_PROBES`). The solver stopped because its trials
+        failed, not because the gradient vanished (an unmeasured state's steady start that
+        does not exist beyond the point: the fitted values sat at that edge, many standard
+        errors from the truth). Every fitted parameter NaN, the fit ``non-identifiable``
+        with the reason, as :meth:`OutputError._not_resolved`; diagnostic ``edge_step_se``."""
+        k = len(self.transform_.names)
+        if self.status_ != "ok" or not k:
+            return
+        with np.errstate(all="ignore"):
+            delta = np.linalg.lstsq(solution.J, -solution.r, rcond=None)[0]
+            se = np.sqrt(np.abs(np.diag(cov_theta)))
+            size = float(np.max(np.abs(delta[:k]) / se)) if np.all(se > 0) else float("inf")
+        self.diagnostics_["edge_step_se"] = size
+        if not size > EDGE_STEP_SE:
+            return
+        theta = solution.theta
+        lo, hi = self.lower_, self.upper_
+        failed = [t for t in EDGE_PROBES
+                  if not np.all(np.isfinite(self._residual(np.clip(theta + t * delta, lo, hi))[0]))]
+        if not failed:
+            return
+        law = self.law
+        fitted = [n for n in law.params if n not in law.fixed]
+        self.params_ = {**self.params_, **{n: float("nan") for n in fitted}}
+        index = [law.params.index(n) for n in fitted]
+        self.covariance_ = self.covariance_.copy()
+        self.covariance_[index, :] = np.nan
+        self.covariance_[:, index] = np.nan
+        self.status_ = "non-identifiable"
+        self.reason_ = (f"at the edge of where the law can be evaluated: the fit stopped where a step of "
+                        f"{size:.3g} standard errors towards the optimum makes the residual not finite "
+                        f"(at {min(failed):g} of it), so its values are not an optimum and their standard "
+                        "errors do not hold; look at the law's steady start or its domain")
 
     def _unidentified(self, free, degenerate, rel, condition) -> tuple[list, list]:
         """The free parameters' indices the fit does not determine, and one sentence per kind:
