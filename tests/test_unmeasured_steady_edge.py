@@ -103,3 +103,16 @@ def test_a_fit_stopped_at_the_edge_of_the_evaluable_region_is_not_ok(tmp_path, m
     for est in edge:
         assert est.status_ == "non-identifiable" and all(np.isnan(est.params_[n]) for n in FREE)
         assert est.diagnostics_["edge_step_se"] > least_squares.EDGE_STEP_SE
+
+
+def test_simulate_starts_at_the_relaxing_root_beyond_the_tail(tmp_path):
+    """``modelgen.simulate_law``'s steady start of the same law: Newton, implicit-Euler
+    pseudo-transient and continuation all stopped on the tail from z = 1 at z2 v_r = 5
+    (``no steady state of z at the first input``); the limited relaxation reaches brentq's root."""
+    _law(tmp_path)
+    for z2, v in ((5.0, 1.0), (20.0, 4.0), (-7.0, 0.2)):
+        sim = modelgen.simulate_law(tmp_path / "twocas.toml", {"time": np.array([0.0, 1.0]), "v_r": np.array([v, v])},
+                                    params={**TRUTH, "z2": z2})
+        root = brentq(lambda x, s=z2 * v: x + 0.5 * np.tanh(x) - s, -200, 200)
+        assert sim["z"][0] == pytest.approx(root, rel=1e-12), (z2, v)
+        assert sim.attrs["start_method"] == {"z": "relaxation"}

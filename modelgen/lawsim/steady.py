@@ -11,6 +11,9 @@ Three methods, tried in turn until one converges (the one used is reported):
    state of the shifted problem ``f(x) - f(x_guess) = 0``; the shift is removed in steps
    ``f(x) - (1 - s) f(x_guess) = 0``, s = 0 → 1 (Newton corrector, secant predictor,
    step halved on failure, down to 1e-9).
+4. ``relaxation`` — steps along the law's own rates limited per state,
+   ``x += h f / (1 + h |∂f_i/∂x_i|)``, h from 1e-2 to 1e8 (:func:`_limited_relaxation`):
+   reaches the relaxing root across a flat tail where implicit Euler's matrix turns singular.
 
 A root where the law's own dynamics grow (an eigenvalue of the free states' Jacobian with a
 positive real part) is replaced by one where they relax, found by Newton from further starts,
@@ -130,6 +133,31 @@ def _pseudo_transient(P, z, max_iter=400):
     return z, False
 
 
+#: pseudo-time steps of the limited relaxation (:func:`_limited_relaxation`): from 1e-2
+#: growing by 10^0.25 to 1e8, then held there (as the fits' steady start,
+#: :func:`modelgen.identify.casadi_law._relaxed`)
+RELAX_STEPS = tuple(10.0 ** min(-2.0 + 0.25 * k, 8.0) for k in range(56))
+
+
+def _limited_relaxation(P, z):
+    """``z += h f / (1 + h |∂f_i/∂z_i|)`` per state over :data:`RELAX_STEPS` (a step that is
+    not finite is not taken): the flow for small ``h``, the diagonal Newton step where the law
+    relaxes and a step limited to ``f / |∂f/∂z|`` along the flow where it does not. Implicit
+    Euler's ``(I/h - J)`` turns singular on a flat tail where the rate grows with the state
+    (``z' = -a (z + tanh(z)/2 - z2 v_r)/(1 + (z - z2 v_r)^4)`` from z = 1 at z2 v_r = 5: every
+    other method stopped there); this does not. Converged when the last step is below
+    :data:`TOLERANCE` (the caller polishes and tests the root)."""
+    dz = np.full_like(z, np.inf)
+    for h in RELAX_STEPS:
+        r = P.f(z)
+        d = np.abs(np.diag(P.J(z))) if z.size else np.zeros(0)
+        with np.errstate(all="ignore"):
+            dz = h * r / (1.0 + h * d)
+        if np.all(np.isfinite(dz)) and np.all(np.isfinite(z + dz)):
+            z = z + dz
+    return z, bool(np.all(np.isfinite(P.f(z))) and _converged(z, dz))
+
+
 def _continuation(P, z):
     shift0 = P.f(z)
     if not np.all(np.isfinite(shift0)):
@@ -187,7 +215,8 @@ def steady_state(rates, jacobian, guess, fixed: dict | None = None) -> tuple[np.
     z0 = P.x0[P.free]
     reached = []
     for name, method in (("newton", lambda z: _newton(P, z)), ("pseudo-transient", lambda z: _pseudo_transient(P, z)),
-                         ("continuation", lambda z: _continuation(P, z))):
+                         ("continuation", lambda z: _continuation(P, z)),
+                         ("relaxation", lambda z: _limited_relaxation(P, z))):
         z, ok = method(z0.copy())
         if ok:
             z, ok = _newton(P, z)     # polish: the acceptance test is one final Newton step
