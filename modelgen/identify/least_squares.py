@@ -314,9 +314,11 @@ class _LeastSquares(Estimator):
         failed, not because the gradient vanished (an unmeasured state's steady start that
         does not exist beyond the point: the fitted values sat at that edge, many standard
         errors from the truth). Every fitted parameter NaN, the fit ``non-identifiable``
-        with the reason, as :meth:`OutputError._not_resolved`; diagnostic ``edge_step_se``."""
+        with the reason, as :meth:`OutputError._not_resolved`; diagnostic ``edge_step_se``.
+        A fit with a parameter on its ``[fit]`` bound is left to :func:`.base.flag_bounds`: its
+        step points beyond the bound by construction, and the boundary solution is the reason."""
         k = len(self.transform_.names)
-        if self.status_ != "ok" or not k:
+        if self.status_ != "ok" or not k or _on_a_bound(solution.theta[:k], self.lower_[:k], self.upper_[:k]):
             return
         with np.errstate(all="ignore"):
             delta = np.linalg.lstsq(solution.J, -solution.r, rcond=None)[0]
@@ -1108,3 +1110,9 @@ class OutputError(_LeastSquares):
             self.trace_ = {"time": signals.time[self.nodes_][idx],
                            "measured": {k: v[idx] for k, v in measured.items()},
                            "simulated": {k: v[idx] for k, v in simulated.items()}}
+
+
+def _on_a_bound(theta: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> bool:
+    """Whether a solver coordinate lies on a finite end of its bounds (to 1e-9 relative)."""
+    tol = 1e-9 * np.maximum(1.0, np.abs(theta))
+    return bool(np.any((np.isfinite(lower) & (theta - lower <= tol)) | (np.isfinite(upper) & (upper - theta <= tol))))
