@@ -45,6 +45,9 @@ LAW_FILES = {("DieterichState",): "spring_dieterich.toml",
              ("NagataState",): "spring_nagata.toml"}
 EVOLUTION = {"DieterichState": "ageing", "RuinaState": "slip"}
 T_STEP, V1, V2, T_END = 10.0, 1.0, 10.0, 40.0
+PEER_SCHEDULE = ((0.0, T_STEP, V1), (T_STEP, T_END, V2))      # load-point speed per interval
+#: a longer 1 Hz test of the same kind (four steps, 201 samples: past the reader's minimum of 100)
+LONG_SCHEDULE = ((0.0, 10.0, V1), (10.0, 60.0, V2), (60.0, 110.0, V1), (110.0, 160.0, V2), (160.0, 200.0, V1))
 
 
 def _number(node):
@@ -110,7 +113,7 @@ def read_peer(path: Path) -> dict:
     return cases
 
 
-def reference(case: dict, t_eval: np.ndarray) -> dict:
+def reference(case: dict, t_eval: np.ndarray, schedule=PEER_SCHEDULE) -> dict:
     """Own spring-slider solve: mu' = k (v_lp - v), v = v_ref exp((mu - mu0 - sum b ln(v_ref theta/Dc))/a),
     ageing theta' = 1 - v theta/Dc or slip theta' = -(v theta/Dc) ln(v theta/Dc); steady at v_lp = 1."""
     m, sts = case["model"], case["states"]
@@ -129,7 +132,7 @@ def reference(case: dict, t_eval: np.ndarray) -> dict:
 
     y = np.concatenate([[m["mu0"]], dc / V1])
     out = np.empty((t_eval.size, 1 + len(sts)))
-    for lo, hi, vlp in ((0.0, T_STEP, V1), (T_STEP, T_END, V2)):
+    for lo, hi, vlp in schedule:
         sel = (t_eval >= lo) & (t_eval <= hi) if lo == 0.0 else (t_eval > lo) & (t_eval <= hi)
         sol = solve_ivp(rhs, (lo, hi), y, method="Radau", t_eval=np.union1d(t_eval[sel], [hi]),
                         args=(vlp,), rtol=1e-12, atol=1e-14)
@@ -229,6 +232,50 @@ def _fit(data: Path, out: Path, model: str) -> list[dict]:
         return list(csv.DictReader(fh))
 
 
+def linear_input_law(case: dict, t: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The one-state law driven by the speed ``v`` linear between the samples ``t`` (the fits'
+    convention): what the fit assumes of a record, integrated here (Radau, rtol 1e-12)."""
+    m, s = case["model"], case["states"][0]
+
+    def rate(tt, th):
+        x = np.interp(tt, t, v) * th / s["Dc"]
+        return 1.0 - x if EVOLUTION[s["class"]] == "ageing" else -x * np.log(x)
+
+    th = solve_ivp(rate, (t[0], t[-1]), [s["Dc"] / v[0]], t_eval=t, method="Radau", rtol=1e-12, atol=1e-14,
+                   max_step=0.01).y[0]
+    return m["mu0"] + m["a"] * np.log(v / m["vref"]) + s["b"] * np.log(m["vref"] * th / s["Dc"])
+
+
+def _fit_api(records: list[tuple], model: str) -> list[dict]:
+    """The same fit through the Python API, past the reader's minimum of 100 samples per
+    application (``modelgen fit`` refuses the peer's 41-sample arrays as too short)."""
+    from modelgen.data import Application
+    from modelgen.identify.fit import fit_application, parameter_rows
+    from modelgen.uq.tasks import prepared_law
+    from modelgen.workspace import Workspace
+
+    law = prepared_law(Workspace(), model)
+    rows = []
+    for i, (t, mu, v) in enumerate(records, start=1):
+        n = t.size
+        app = Application(id=i, time=t, mu=mu, temperature=np.full(n, 25.0), normal_force=np.full(n, 200.0),
+                          velocity=v, rate_hz=1.0 / float(np.median(np.diff(t))))
+        rows += parameter_rows([fit_application(app, law)])
+    return rows
+
+
+def _cells(fits: list[dict], truth: dict) -> list[str]:
+    """Per parameter: median |relative error| and z = (estimate - truth)/se, median [min, max]."""
+    cells = []
+    for p in ("mu_0", "a", "b", "D_c"):
+        est = np.array([float(f[p]) for f in fits])
+        se = np.array([float(f[f"se_{p}"]) for f in fits])
+        z = (est - truth[p]) / se
+        cells.append(f"{np.median(np.abs(est / truth[p] - 1)) * 100:.3g}% z {np.median(z):+.2g} "
+                     f"[{np.min(z):+.2g},{np.max(z):+.2g}]")
+    return cells
+
+
 def fit_table(cases: dict, seeds: int, noise: float, tmp: Path) -> list[tuple]:
     rows = []
     for name, case in cases.items():
@@ -243,26 +290,32 @@ def fit_table(cases: dict, seeds: int, noise: float, tmp: Path) -> list[tuple]:
         dense = reference(case, t100)
         sources = {"peer arrays (1 s)": (t1, case["truth"]["friction:test_friction"],
                                          case["truth"]["slider_velocity:test_slider_velocity"]),
+                   "peer arrays, API": None,
+                   "own scipy (1 s), API": None,
                    "own scipy (0.01 s)": (t100, dense["mu"], dense["v"])}
-        for label, (t, mu, v) in sources.items():
+        coarse = reference(case, t1)
+        t_long = np.arange(0.0, 200.5, 1.0)
+        long = reference(case, t_long, LONG_SCHEDULE)
+        sources["law on the linear 1 s speed, API"] = (t1, linear_input_law(case, t1, coarse["v"]), coarse["v"])
+        sources["own scipy (1 s, 200 s)"] = (t_long, long["mu"], long["v"])
+        for label, source in sources.items():
+            t, mu, v = source or (sources["peer arrays (1 s)"] if label.startswith("peer") else
+                                  (t1, coarse["mu"], coarse["v"]))
+            api = source is None or label.endswith("API")
             rng = np.random.default_rng(0)
             records = [(t, mu + noise * rng.standard_normal(t.size), v) for _ in range(seeds)]
-            data = tmp / f"{name}_{label.split()[0]}.csv"
-            _write(data, records)
-            fits = _fit(data, tmp / f"fit_{name}_{label.split()[0]}", model)
+            if api:
+                fits = _fit_api(records, model)
+            else:
+                data = tmp / f"{name}_{label.split()[0]}.csv"
+                _write(data, records)
+                fits = _fit(data, tmp / f"fit_{name}_{label.split()[0]}", model)
             ok = [f for f in fits if f["status"] == "ok"]
             if not ok:
                 reasons = sorted({f["reason"] for f in fits})
                 rows.append((name, label, f"0/{len(fits)}", "refused: " + "; ".join(reasons)))
                 continue
-            cells = []
-            for p in ("mu_0", "a", "b", "D_c"):
-                est = np.array([float(f[p]) for f in ok])
-                se = np.array([float(f[f"se_{p}"]) for f in ok])
-                z = (est - truth[p]) / se
-                cells.append(f"{np.median(np.abs(est / truth[p] - 1)) * 100:.3g}% z {np.median(z):+.2g} "
-                             f"[{np.min(z):+.2g},{np.max(z):+.2g}]")
-            rows.append((name, label, f"{len(ok)}/{len(fits)}", *cells))
+            rows.append((name, label, f"{len(ok)}/{len(fits)}", *_cells(ok, truth)))
     return rows
 
 
@@ -287,7 +340,7 @@ def main(argv=None) -> int:
           "median |rel. error|, median z [min, max]")
     with tempfile.TemporaryDirectory() as tmp:
         for row in fit_table(cases, args.seeds, args.noise, Path(tmp)):
-            print(f"{row[0]:26s} {row[1]:19s} {row[2]:>5s} | " + " | ".join(row[3:]))
+            print(f"{row[0]:26s} {row[1]:33s} {row[2]:>5s} | " + " | ".join(row[3:]))
     return 0
 
 
