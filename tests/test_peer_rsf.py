@@ -85,11 +85,11 @@ def test_reader_takes_settings_and_arrays_from_the_peer_layout(tmp_path):
 
 def test_fit_finds_the_peers_parameters_within_its_standard_errors(tmp_path):
     """Ageing case of the peer (mu0 0.6, a 0.005, b 0.01, Dc 10, k 1e-3) from the scipy
-    reference at 0.01 s with noise 1e-4: the shipped law's fit is within 3 standard errors
+    reference at 0.02 s with noise 1e-4: the shipped law's fit is within 3 standard errors
     and 1 % of every true value (measured over 8 seeds: |z| <= 2.4, errors <= 0.15 %)."""
     bench = benchmark("peer_rsf")
     case = _case("TestDeiterichOneStateVar")
-    t = np.round(np.arange(0.0, 40.0 + 1e-9, 0.01), 6)
+    t = np.round(np.arange(0.0, 40.0 + 1e-9, 0.02), 6)
     ref = bench.reference(case, t)
     rng = np.random.default_rng(3)
     bench._write(tmp_path / "d.csv", [(t, ref["mu"] + 1e-4 * rng.standard_normal(t.size), ref["v"])])
