@@ -538,6 +538,12 @@ SHORT_PHASE_NOTE_START = "loaded phase shorter than "
 FAST_SPEED_MS = 200.0
 #: how that note starts
 FAST_SPEED_NOTE_START = "sliding speed above "
+#: a sliding speed (95th percentile of the loaded phase, as read in m/s) above which, up to
+#: :data:`FAST_SPEED_MS`, the column is likely in km/h: the fastest brake discs slide at about
+#: 60 m/s (a 400 km/h train, 111 m/s, on wheels of 0.46 m radius with a friction radius of
+#: 0.25 m: 60 m/s; a car at 300 km/h: 83 m/s x 0.17 / 0.33 m, 43 m/s), while an AK-master
+#: dynamometer writes vehicle speeds of 40-200 km/h
+KMH_SUSPECT_MS = 60.0
 #: a temperature (°C as read) at or above which every loaded sample of an application lies
 #: when its column is in kelvin: 250 K is -23 °C, colder than any rig hall, so a column in
 #: kelvin never reads lower; a disc that never cools below 250 °C in a whole braking is rare
@@ -654,6 +660,17 @@ def _velocity_sign(prep: Preparation, arrays: dict) -> None:
         prep.notes.append(f"{FAST_SPEED_NOTE_START}{FAST_SPEED_MS:g} m/s (95th percentile of the loaded phase), "
                           "beyond any brake or tribometer, the velocity column read in m/s: a column in mm/s, km/h "
                           "or rpm is read through a reading profile with its unit (docs/data.md)")
+    elif speed.size and float(np.percentile(speed, 95)) > KMH_SUSPECT_MS:
+        prep.notes.append(KMH_NOTE)
+
+
+#: the note on an application whose sliding speed reads between :data:`KMH_SUSPECT_MS` and
+#: :data:`FAST_SPEED_MS` (the same text for every one: the console counts them on one line)
+KMH_NOTE = (f"{FAST_SPEED_NOTE_START}{KMH_SUSPECT_MS:g} m/s (95th percentile of the loaded phase), faster than any "
+            "brake disc slides (a 400 km/h train's: about 60 m/s), the velocity column read in m/s: a column in km/h "
+            "(a dynamometer's vehicle speed, 40-200 km/h) is read through a reading profile with "
+            "velocity = { column = ..., unit = \"km/h\" } (a units row or a column name saying km/h, "
+            "--columns velocity=\"v [km/h]\", is refused naming it, never read as m/s; docs/data.md)")
 
 
 def _kelvin_note(prep: Preparation, arrays: dict) -> None:
