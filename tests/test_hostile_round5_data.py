@@ -224,9 +224,11 @@ def test_a_channel_that_recorded_nothing_is_named_not_a_phase_of_0_samples(tmp_p
             rows.append(f"{app * 100 + k * 0.01:.2f},{app},{mu},{temperature},150,2")
     (tmp_path / "rig.csv").write_text("\n".join(rows) + "\n")
     assert main(["data", "info", "--json", str(tmp_path / "rig.csv")]) == 0
-    reasons = [a["reason"] for a in json.loads(capsys.readouterr().out)["applications"]]
-    assert reasons == ["", "no mu value in the loaded phase: all 150 row(s) empty, NaN or inf in that column",
-                       "no temperature value in the loaded phase: all 150 row(s) empty, NaN or inf in that column",
+    apps = json.loads(capsys.readouterr().out)["applications"]
+    reasons = [a["reason"] for a in apps]
+    # a temperature that recorded nothing is read as absent (the laws that read it fail on it)
+    assert apps[2]["reader_notes"].startswith("no temperature value in the loaded phase")
+    assert reasons == ["", "no mu value in the loaded phase: all 150 row(s) empty, NaN or inf in that column", "",
                        "too short: loaded phase of 90 sample(s) (of 150 rows; 60 row(s) at its ends with a missing "
                        "value trimmed), need at least 100"]
 

@@ -175,7 +175,7 @@ def test_every_option_of_run_is_in_the_options_table_of_the_study_docs():
 def test_a_parquet_channel_of_the_null_type_is_missing_as_an_empty_csv_column(tmp_path, capsys):
     """pandas writes a column of None only as Parquet's null type: the file was refused as
     'column temperature is not numeric (type null)', while the same empty column in CSV is
-    read as missing (each application fails naming the channel). Now the same reading."""
+    read as missing. Now the same reading."""
     import pandas as pd
 
     rows, _ = _procedure()
@@ -190,7 +190,10 @@ def test_a_parquet_channel_of_the_null_type_is_missing_as_an_empty_csv_column(tm
     parquet, csv = _info(capsys, tmp_path / "n.parquet"), _info(capsys, tmp_path / "n.csv")
     reasons = [a["reason"] for a in parquet["applications"]]
     assert reasons == [a["reason"] for a in csv["applications"]]
-    assert reasons == ["no temperature value in the loaded phase: all 400 row(s) empty, NaN or inf in that column"] * 3
+    assert reasons == [""] * 3          # read without the temperature: only a law that reads it fails
+    notes = [a["reader_notes"] for a in parquet["applications"]]
+    assert notes == [a["reader_notes"] for a in csv["applications"]]
+    assert all(n.startswith("no temperature value in the loaded phase") for n in notes)
     frame["mu"] = None                                   # the id and time columns stay required numbers
     frame["application"] = None
     frame.to_parquet(tmp_path / "i.parquet")

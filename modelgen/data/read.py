@@ -338,6 +338,13 @@ def _other_name_unit(name: str, col: str) -> str | None:
     return None if units.same_unit(unit, units.TARGET_UNITS[name]) else unit
 
 
+#: the refusal's way on for a file without a temperature column (the laws that do not read it
+#: need none)
+_NO_TEMPERATURE_HINT = ("; a record without a temperature: an empty temperature column (the laws that read it fail "
+                        "on every application, the others are fitted), or a reading profile with the temperature "
+                        "optional = true (docs/data.md)")
+
+
 def _missing(mapping: dict[str, str], present: list[str], path: Path) -> None:
     _check_unique(present, mapping, path)
     _check_name_units(mapping, path)
@@ -353,7 +360,7 @@ def _missing(mapping: dict[str, str], present: list[str], path: Path) -> None:
             if unit is not None:         # mapped, it would be refused for its unit: say that first
                 hint = (f" ('{near}' is that column in {unit!r}, the reader expects {_UNIT_SHOWN[name]}: convert "
                         "the column, or read the file through a reading profile, which converts units (docs/data.md))")
-            hint = hint or _whitespace_hint(present)
+            hint = hint or _whitespace_hint(present) or (_NO_TEMPERATURE_HINT if name == "temperature" else "")
             raise DataFileError(f"missing column {col!r}{mapped}; columns present: {shown}{hint}",
                                 source=str(path))
 

@@ -689,6 +689,25 @@ def _kelvin_note(prep: Preparation, arrays: dict) -> None:
                           "with the unit \"K\" (docs/data.md)")
 
 
+#: the reader's note on an application whose temperature column holds no value in its loaded
+#: phase (the same text for every one; the laws that read the temperature fail on it)
+NO_TEMPERATURE_NOTE = ("no temperature value in the loaded phase (a channel that recorded nothing): analysed "
+                       "without it, a law that reads the temperature fails on this application")
+
+
+def _no_temperature(prep: Preparation, arrays: dict, phase: Phase) -> None:
+    """A temperature column without a single finite value in the loaded phase is read as
+    absent for this application (:attr:`Preparation.absent`, noted): the temperature is a
+    signal only some laws read, and the application failed for every law, Coulomb (the mean
+    COF) included; now each law that reads it fails naming it (the fit's
+    ``_absent_columns``), the others are fitted."""
+    if "temperature" in prep.absent:
+        return
+    if not np.isfinite(arrays["temperature"][phase.start:phase.stop]).any():
+        prep.absent = (*prep.absent, "temperature")
+        prep.notes.append(NO_TEMPERATURE_NOTE)
+
+
 def too_short(n: int, time: np.ndarray, absent=()) -> Preparation:
     """The failed :class:`Preparation` of an application of ``n`` < :data:`MIN_SAMPLES` rows."""
     return Preparation(n_rows=n, stop=n, absent=tuple(absent)).fail(
@@ -716,6 +735,7 @@ def prepare_application(arrays: dict, first_row, options: ReadOptions | None = N
     if isinstance(phase, str):
         return prep.fail([phase], _rate(sampling_step(time)))
     prep.plateau_n, prep.threshold_n = phase.plateau, phase.threshold
+    _no_temperature(prep, arrays, phase)
     prep.start, prep.stop = _trim_missing_ends(arrays, phase.start, phase.stop, prep.absent)
     if "normal_force" not in prep.absent:
         _offset(prep, force, phase, opts)

@@ -556,8 +556,8 @@ def _absent_columns(app, law: PreparedLaw) -> str:
     lacking = sorted(needed & absent)
     if not lacking:
         return ""
-    return (f"the law reads {', '.join(lacking)}, which the data do not hold "
-            f"(not a column of the file or not mapped by the reading profile)")
+    return (f"the law reads {', '.join(lacking)}, which the data do not hold for this application "
+            f"(no value in its loaded phase, not a column of the file or not mapped by the reading profile)")
 
 
 class _FailedEstimator(Estimator):
