@@ -1410,7 +1410,7 @@ class Procedure:
         (a failed application is not analysed), the reader's
         preparation, problems found; ``per_application`` adds one record per
         application (id, rows, status, reason and :data:`READER_COLUMNS`)."""
-        from .reasons import reason_counts
+        from .reasons import reason_applications, reason_counts
 
         idx = self.index
         ok = [a for a in idx if a.status == "ok"]
@@ -1432,6 +1432,7 @@ class Procedure:
             "reference_power_w": _reference_power(ok),
             "preparation": self.preparation(),
             "failure_reasons": dict(reason_counts(a.reason for a in idx if a.status != "ok")),
+            "failure_applications": reason_applications((a.reason, a.id) for a in idx if a.status != "ok"),
             "problems": _problems(idx),
             "problem_kinds": problem_kinds(idx),
         }

@@ -52,6 +52,25 @@ def reason_counts(reasons: Iterable[str]) -> list[tuple[str, int]]:
     return counts.most_common()
 
 
+#: application ids named per failure reason (``failure_applications``); the rest are counted
+NAMED_IDS = 20
+
+
+def reason_applications(pairs: Iterable[tuple[str, int]], by_kind: bool = True) -> dict:
+    """``{reason: {"ids": [first NAMED_IDS application ids, in order], "n_more": the rest}}``
+    of ``(reason, application id)`` pairs: beside a ``failure_reasons`` count, which
+    applications it counts. ``by_kind``: keyed like :func:`reason_counts` (a kind once per
+    application, most frequent first); else by the reason as it is, in order of first
+    occurrence."""
+    ids: dict = {}
+    for reason, app in pairs:
+        keys = ({reason_kind(p) for p in split_reason(reason or "") or [""]} if by_kind else [reason])
+        for key in sorted(keys):
+            ids.setdefault(key, []).append(int(app))
+    keys = sorted(ids, key=lambda k: -len(ids[k])) if by_kind else list(ids)
+    return {k: {"ids": ids[k][:NAMED_IDS], "n_more": max(len(ids[k]) - NAMED_IDS, 0)} for k in keys}
+
+
 def no_usable(n: int, reasons: Iterable[str], source: str | None = None, prefix: str = "",
               suffix: str = "") -> DataFileError:
     """The whole-file error: ``no usable application out of N (reasons: kind ×k, ...)``

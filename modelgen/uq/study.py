@@ -479,6 +479,7 @@ def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | No
     strategies = _count(r.strategy for r in ms.records if r.strategy)
     n_fail = int(np.sum(~valid))
     reasons = _count(r.reason for r, v in zip(ms.records, valid) if not v)
+    from ..data.reasons import reason_applications
     fit = adequacy.verdict(ms.records, valid, ms.label, bool(ms.n_law_states() or ms.law_inputs), ms.brakings)
     return {
         "label": ms.label,
@@ -491,6 +492,8 @@ def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | No
         "n_applications": int(valid.sum()),
         "n_failed": n_fail,
         "failure_reasons": reasons,
+        "failure_applications": reason_applications(((r.reason, r.application) for r, v in zip(ms.records, valid)
+                                                     if not v), by_kind=False),
         "alpha_levels": [float(a) for a in g.alphas],
         "fuzzy": fuzzy_entry,
         "bootstrap": _bootstrap_summary(boot, meta, block),
