@@ -36,4 +36,5 @@ def test_other_suffixes_are_still_refused_in_one_line(tmp_path, capsys):
     path = tmp_path / "a.xlsx"
     path.write_bytes(b"PK\x03\x04")
     err = one_line_refusal(capsys, ["data", "info", path])
-    assert "unknown file type '.xlsx' (expected .parquet or .pq, or delimited text: .csv, .txt, .tsv, .dat)" in err
+    assert ("unknown file type '.xlsx' (expected .parquet or .pq, or delimited text: .csv, .txt, .tsv, .dat, "
+            "also gzip-compressed: .csv.gz, ...)") in err

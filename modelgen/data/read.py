@@ -44,6 +44,9 @@ SIGNALS = ("time", "mu", "temperature", "normal_force", "velocity")
 PARQUET_SUFFIXES = (".parquet", ".pq")
 #: delimited text: rig software writes .txt, .tsv or .dat as often as .csv (the separator is sniffed)
 CSV_SUFFIXES = (".csv", ".txt", ".tsv", ".dat")
+#: a compression suffix after a delimited-text suffix (``.csv.gz``, as rig software and
+#: archives write exports): read as the text it compresses (pyarrow decompresses by suffix)
+COMPRESSED_SUFFIXES = (".gz",)
 BATCH_ROWS = 1 << 16
 CSV_BLOCK_BYTES = 1 << 22
 #: floating-point application ids must be below this to be exact integers
@@ -193,17 +196,29 @@ class ApplicationSummary:
         return out
 
 
+def _open_bytes(path: Path):
+    """The file's bytes for reading: a gzip-compressed text (``.csv.gz``) decompressed."""
+    if Path(path).suffix.lower() in COMPRESSED_SUFFIXES:
+        import gzip
+
+        return gzip.open(path, "rb")
+    return open(path, "rb")
+
+
 def _file_format(path: Path) -> str:
     suffix = path.suffix.lower()
     if suffix in PARQUET_SUFFIXES:
         return "parquet"
     if suffix in CSV_SUFFIXES:
         return "csv"
+    if suffix in COMPRESSED_SUFFIXES and Path(path.stem).suffix.lower() in CSV_SUFFIXES:
+        return "csv"
     if path.is_dir():
         raise DataFileError("is a directory, not a measurement file (a folder of rig exports is read through a "
                             "reading profile: --profile NAME|FILE; docs/data.md)", source=str(path))
     raise DataFileError(f"unknown file type {path.suffix or '(no suffix)'!r} (expected .parquet or .pq, "
-                        f"or delimited text: {', '.join(CSV_SUFFIXES)})", source=str(path))
+                        f"or delimited text: {', '.join(CSV_SUFFIXES)}, also gzip-compressed: .csv.gz, ...)",
+                        source=str(path))
 
 
 def _brief(exc: BaseException, limit: int = 160) -> str:
@@ -252,8 +267,11 @@ _TEXT_BOMS = ((b"\xff\xfe\x00\x00", "UTF-32"), (b"\x00\x00\xfe\xff", "UTF-32"),
 
 def _csv_head(path: Path) -> bytes:
     """The first 64 KiB of a CSV file: what its text check and its layout are judged by."""
-    with open(path, "rb") as fh:
-        return fh.read(1 << 16)
+    try:
+        with _open_bytes(path) as fh:
+            return fh.read(1 << 16)
+    except (OSError, EOFError) as exc:             # gzip: not a gzip file, or cut short
+        raise DataFileError(f"cannot read as gzip-compressed text: {_brief(exc)}", source=str(path)) from None
 
 
 #: how a CSV file in another encoding is read without converting it
@@ -789,7 +807,7 @@ def _head_lines(head: bytes) -> list[str]:
 
 def _sep_line(path: Path) -> bool:
     """Whether the file starts with a spreadsheet's ``sep=`` line."""
-    with open(path, "rb") as fh:
+    with _open_bytes(path) as fh:
         first = fh.readline(64).decode("utf-8", errors="replace")
     return bool(_SEP_LINE.match(first.rstrip("\r\n")))
 
@@ -965,7 +983,9 @@ def _width_hint(path: Path, layout: tuple, exc: Exception) -> str:
     import csv
 
     try:
-        with open(path, newline="", encoding="utf-8-sig", errors="replace") as fh:
+        import io
+
+        with io.TextIOWrapper(_open_bytes(path), newline="", encoding="utf-8-sig", errors="replace") as fh:
             rows = csv.reader(fh, delimiter=layout[0])
             width = None
             for row in rows:
