@@ -167,7 +167,8 @@ def _table(name: str, result, region, rows: list[dict], counts: dict, overall: s
                    f"{row['backward_error']:9.1e} {_accuracy(row['tolerance'])}  {row['verdict']}")
     if any(math.isnan(row["tolerance"]) for row in rows):
         click.echo("(accuracy -: not computed, one sparse LU per eigenvalue; it is computed for the eigenvalues "
-                   "that decide the verdict: the largest real parts, and every |Re λ| within 1e8 residual |λ|)")
+                   "that decide the verdict: the largest real parts, every Re λ > 0 (each mode counted unstable), and "
+                   "every |Re λ| within 1e8 residual |λ|)")
     click.echo("(--format csv or json: every value at full precision)")
 
 

@@ -58,8 +58,9 @@ max(η, 1e-15)`` from its backward error and its condition number ``κ(λ) = (|�
 |λ|‖D‖ + ‖K‖) ‖x‖ ‖y‖ / |y^H P'(λ) x|`` (y the left eigenvector, by inverse iteration on
 ``P(λ)^H``, one sparse LU each; on the dense path for all; on the sparse path where ``|Re λ|``
 is within ``10⁸ η |λ|`` -- the modes whose sign could be in doubt -- and for the eigenvalues in
-descending real part up to the first whose sign its accuracy settles: the set's max Re; the
-others' accuracy is not computed, NaN: not known, never a guess).
+descending real part up to the first whose sign its accuracy settles: the set's max Re; and for
+every eigenvalue with ``Re λ > 0``, so that each mode counted unstable has its sign settled by its
+own accuracy; the others' accuracy is not computed, NaN: not known, never a guess).
 A mode with ``|Re λ| <= τ`` is *marginal*: its sign is not known and it is never called
 unstable (:func:`modelgen.fe.stability.classify`).
 
@@ -459,7 +460,9 @@ def tolerances(pencil: _Pencil, lam: np.ndarray, X: np.ndarray, eta: np.ndarray,
     NaN where the condition number was not computed (not known: never a guess). ``every``: the
     condition number of every eigenvalue (small problems); else of the candidates (``|Re λ| <=
     CANDIDATE η |λ|``) and of the eigenvalues in descending real part up to the first one whose
-    sign its accuracy settles (the set's max Re and verdict)."""
+    sign its accuracy settles (the set's max Re and verdict), and of every eigenvalue with Re λ > 0:
+    each one counted unstable has its sign settled by its own accuracy (the count of flutter and
+    divergence modes), not by the candidate rule, which holds only while κ(λ)/|λ| < 1e7."""
     if lam.size == 0:
         return np.empty(0)
     eta = np.maximum(np.nan_to_num(eta, nan=1.0), ETA_FLOOR)
@@ -475,7 +478,7 @@ def tolerances(pencil: _Pencil, lam: np.ndarray, X: np.ndarray, eta: np.ndarray,
         return tau[i]
 
     candidates = np.arange(lam.size) if every else \
-        np.flatnonzero(np.abs(lam.real) <= CANDIDATE * eta * np.maximum(np.abs(lam), 1e-300))
+        np.flatnonzero((np.abs(lam.real) <= CANDIDATE * eta * np.maximum(np.abs(lam), 1e-300)) | (lam.real > 0))
     for i in candidates:
         accuracy(int(i))
     for i in np.argsort(-lam.real, kind="stable"):     # marginal ones (|Re λ| <= τ) leave the sign to the next
@@ -513,7 +516,10 @@ def _inverse_iteration(P, n: int) -> np.ndarray | None:
                 lu = scipy.linalg.lu_factor(P.toarray(), check_finite=False)
                 solve = lambda v: scipy.linalg.lu_solve(lu, v, trans=2, check_finite=False)  # noqa: E731
             else:
-                lu_sparse = sla.splu(P.tocsc())
+                # the shifts' ordering (CEAOptions.permc_spec, diagonal pivots): on M0's P(λ) 0.19 s
+                # against 0.52 s with SuperLU's default COLAMD, one thread
+                lu_sparse = sla.splu(P.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1,
+                                     options={"SymmetricMode": True})
                 solve = lambda v: lu_sparse.solve(v, trans="H")  # noqa: E731
             for _ in range(2):
                 y = solve(y)
