@@ -67,6 +67,10 @@ REGION_SLACK = 1e-9
 TRAINED_SLACK = 1e-9
 
 
+class UncertifiedWarning(UserWarning):
+    """Reduced max-Re values whose error indicator on the full model reaches |max Re|."""
+
+
 class ExtrapolationWarning(UserWarning):
     """A reduced model evaluated at parameter sets beyond those its snapshots span."""
 
@@ -304,6 +308,8 @@ class ReducedEvaluator(MatrixEvaluator):
         #: per set of the last call of :meth:`all_eigenvalues`: why it lies outside the
         #: snapshots' range ("" inside)
         self.extrapolated: list[str] = []
+        #: per set of the last call of :meth:`max_real`: the error indicator (1/s) of its max Re
+        self.errors = np.empty(0)
 
     def __repr__(self):
         return f"<modelgen evaluator {self.model.name!r} backend='reduced' d={self.d}>"
@@ -754,6 +760,82 @@ class ReducedEvaluator(MatrixEvaluator):
         """One set with a singular projected mass: QZ on the companion pencil of the bordered QEP."""
         import scipy.linalg
 
+        A, B = companion(*self._reduced_qep(P))
+        alpha, beta = scipy.linalg.eig(A, B, right=False, homogeneous_eigvals=True)
+        finite = finite_pencil_eigenvalues(alpha, beta)
+        return alpha[finite] / beta[finite]
+
+    def error_indicators(self, params, eigenvalues: list[np.ndarray] | None = None, region=None,
+                         every: bool = False):
+        """Per set (N,) the error indicator (1/s) of its reduced eigenvalue of largest real part,
+        measured on the full model (:mod:`modelgen.fe.indicator`: the lifted eigenpair's residual
+        weighted by its condition); NaN for an invalid set or one without an eigenvalue.
+        ``eigenvalues``: those :meth:`eigenvalues` gave for ``params`` (else computed here);
+        ``every``: a list (N) of arrays, the indicator of each of the set's eigenvalues."""
+        from .indicator import indicator
+
+        P = self.parameter_array(params)
+        lam = self.eigenvalues(params, region) if eigenvalues is None else eigenvalues
+        op = self.system.operating_point(P)
+        c = self.system.coefficients(P, op)
+        out: list = []
+        scale = self._indicator_scale()
+        with blas_threads(self.blas_threads):
+            for i, lam_i in enumerate(lam):
+                if not op.valid[i] or lam_i.size == 0 or np.isnan(lam_i.real).any():
+                    out.append(np.full(lam_i.size if every else 1, np.nan))
+                    continue
+                qep, (residual, lift) = self._reduced_qep(P[:, i:i + 1]), self._full_residual(P[:, i:i + 1], c[:, i])
+                which = lam_i if every else lam_i[[np.argmax(lam_i.real)]]
+                out.append(np.array([indicator(qep, residual, lift, complex(v), scale) for v in which]))
+        return out if every else np.array([e[0] for e in out])
+
+    def max_real(self, params, region=None) -> np.ndarray:
+        """Max Re (N,) of the reduced eigenvalues in the region; records in :attr:`errors` the
+        error indicator of each set's max Re (:meth:`error_indicators`) and warns
+        (:class:`UncertifiedWarning`) when it reaches |max Re| for some set: that set's sign is
+        not certified by the reduced model (solve it in full)."""
+        lam = self.eigenvalues(params, region)
+        values = max_real_of(lam)
+        self.errors = self.error_indicators(params, lam)
+        doubtful = np.isfinite(values) & ~(self.errors < np.abs(values))
+        if doubtful.any():
+            i = int(np.flatnonzero(doubtful)[0])
+            warnings.warn(f"{int(doubtful.sum())} of {values.size} sets: the reduced max Re is not certified (error "
+                          f"indicator on the full model >= |max Re|; the first: max Re {values[i]:.6g} 1/s, indicator "
+                          f"{self.errors[i]:.3g}); solve those sets in full", UncertifiedWarning, stacklevel=2)
+        return values
+
+    def _indicator_scale(self):
+        """The basis' equilibration of the DOFs (law rows 1), or None."""
+        w = self.basis.weights
+        if w is None:
+            return None
+        return np.concatenate([w, np.ones(self.n_states + 1)]) if self.system.coupled else w
+
+    def _full_residual(self, P: np.ndarray, c: np.ndarray) -> tuple:
+        """``(residual(λ, x) = P(λ) x, lift(y))`` of one set on the full model: the affine terms'
+        sparse mat-vecs (a bordered model: its assembled matrices)."""
+        V, d = self.basis.V, self.d
+        if self.system.coupled:
+            M, D, K = self.system.matrices_at(P)[0]
+            return (lambda lam, x: lam * lam * (M @ x) + lam * (D @ x) + K @ x,
+                    lambda y: np.concatenate([V @ y[:d].real + 1j * (V @ y[:d].imag), y[d:]]))
+        power = {"M": 2, "D": 1, "K": 0}
+
+        def residual(lam, x):
+            parts = np.column_stack([x.real, x.imag])          # real sparse times real columns: no complex copy
+            r = np.zeros(x.shape, dtype=complex)
+            for key, (block, where) in self.system.blocks.items():
+                for coefficient, A in zip(c[where], block.matrices):
+                    if coefficient != 0:
+                        product = A @ parts
+                        r += (coefficient * lam ** power[key]) * (product[:, 0] + 1j * product[:, 1])
+            return r
+        return residual, lambda y: V @ y.real + 1j * (V @ y.imag)     # V real: no complex copy of V
+
+    def _reduced_qep(self, P) -> tuple:
+        """One set's projected (bordered) QEP ``(M_r, D_r, K_r)``, dense."""
         from .system import border
 
         op = self.system.operating_point(P)
@@ -772,10 +854,7 @@ class ReducedEvaluator(MatrixEvaluator):
             law = op.law
             M, D, K = (X.toarray() for X in border(sp.csr_matrix(M), sp.csr_matrix(D), sp.csr_matrix(K), Nr, Sr,
                                                    row("force"), law.A[0], law.B[0], law.c_s[0], law.c_u[0]))
-        A, B = companion(M, D, K)
-        alpha, beta = scipy.linalg.eig(A, B, right=False, homogeneous_eigvals=True)
-        finite = finite_pencil_eigenvalues(alpha, beta)
-        return alpha[finite] / beta[finite]
+        return M, D, K
 
     def eigenvalues(self, params, region=None, progress=None) -> list[np.ndarray]:
         """Reduced eigenvalues in the region per set (list of complex arrays, descending real

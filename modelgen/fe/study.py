@@ -292,6 +292,8 @@ class FEStability:
         verdicts = self._without_failed(values, verdicts, applications)
         nominal = np.zeros(n, dtype=bool) if nominal is None else np.asarray(nominal, dtype=bool)
         self._report_modes(lam, tolerance, applications, nominal, verdicts, exact_tol is not None)
+        if exact is None and self.reduced is not None:
+            self._certify(full, lam, values, nominal, self._reduced_tolerance())
         self.report["sets"] = int(n)
         self.report["seconds"] = {"evaluation": time.perf_counter() - started}
         sensitivity = self.sensitivity(full, values, nominal, op)
@@ -376,6 +378,30 @@ class FEStability:
                 f"the shifts searched Re λ < {self.region[1]:g} only: an eigenvalue farther right that no trusted disc "
                 f"reaches is not found, so a stable or marginal verdict holds for Re λ < {self.region[1]:g}")
         return [r.eigenvalues for r in results], [r.tolerances for r in results]
+
+    def _certify(self, full: dict, lam: list, values: np.ndarray, nominal: np.ndarray, tolerance: float) -> None:
+        """The error indicator on the full model (:meth:`ReducedEvaluator.error_indicators`) of the
+        reduced max Re of every nominal set (all sets when none is marked): recorded under
+        ``fe.reduced.indicator`` with the sets whose sign it does not settle (indicator >= |max Re|)
+        and those beyond the stated tolerance; a line in the log when some sign is not settled."""
+        picked = np.flatnonzero(nominal) if nominal.any() else np.arange(values.size)
+        picked = picked[np.isfinite(values[picked])]
+        started = time.perf_counter()
+        errors = self.reduced.error_indicators({k: np.asarray(v)[picked] for k, v in full.items()},
+                                               [lam[i] for i in picked]) if picked.size else np.empty(0)
+        unsettled = int(np.sum(~(errors < np.abs(values[picked]))))
+        self.report["reduced"]["indicator"] = {
+            "sets": int(picked.size), "sign_not_certified": unsettled,
+            "beyond_tolerance": int(np.sum(~(errors <= tolerance))), "tolerance": tolerance,
+            "max": float(np.max(errors)) if errors.size else None,
+            "median": float(np.median(errors)) if errors.size else None,
+            "seconds": time.perf_counter() - started,
+            "rule": "first-order error indicator of each nominal set's reduced max Re on the full model (residual of "
+                    "the lifted eigenpair times its condition; not a proof): a sign is certified when it is below "
+                    "|max Re|; beyond_tolerance counts the sets whose indicator exceeds the stated tolerance"}
+        if unsettled:
+            self.log(f"{self.model.name}: {unsettled} of {picked.size} nominal sets: the reduced max Re's sign is not "
+                     f"certified (error indicator on the full model >= |max Re|); solve them with --fe-solver full")
 
     def _reduced_tolerance(self) -> float:
         """Accuracy (1/s) of the reduced model's real parts: its measured max-Re error at the
