@@ -108,7 +108,7 @@ def _load(path: Path, suffix: str, variable: str, fail, notes=None):
     with zipfile.ZipFile(str(path)) as archive:
         members = [name[:-4] if name.endswith(".npy") else name for name in archive.namelist()]
         if not variable and {"format", "shape", "data"} <= set(members):
-            return _sparse_npz(path, archive, fail)
+            return _noted(path, _sparse_npz(path, archive, fail), notes)
         if not variable:
             raise fail(f"name the array of {path.name!r}: \"{path.name}:NAME\" (arrays: {', '.join(members)})")
         if variable not in members:
@@ -157,6 +157,28 @@ def _npz_member(path: Path, archive: zipfile.ZipFile, member: str, fail, dense: 
     _check_declared(path, shape, fail, dense=dense, what=f"array {member!r}")
     with archive.open(name) as handle:
         return np.lib.format.read_array(handle, allow_pickle=False)
+
+
+def _noted(path: Path, matrix, notes):
+    """``matrix``; a line in ``notes`` when it bears the mark of indices counted from 1."""
+    if notes is not None and one_based_tell(matrix):
+        notes.append(f"{path.name!r}: row and column 0 hold no entry while the diagonal is nonzero at every other "
+                     f"index (1..{matrix.shape[0] - 1}): indices counted from 1 read as 0-based shift every entry "
+                     "by one DOF (scipy's indices count from 0); check how the file was written")
+    return matrix
+
+
+def one_based_tell(matrix) -> bool:
+    """The mark of a square sparse matrix written with indices from 1 and read as 0-based (its
+    largest index below n, so nothing is out of range): row and column 0 empty while every other
+    diagonal entry is nonzero (n >= 3). A massless DOF 0 of a mass matrix still has its column of
+    coupling or a diagonal elsewhere empty too; a friction matrix has no full diagonal."""
+    n = matrix.shape[0]
+    if matrix.shape[1] != n or n < 3:
+        return False
+    A = sp.csr_matrix(matrix)
+    diagonal = A.diagonal()
+    return bool(A.getrow(0).nnz == 0 and A.getcol(0).nnz == 0 and np.all(diagonal[1:] != 0))
 
 
 def _sparse_npz(path: Path, archive: zipfile.ZipFile, fail) -> sp.spmatrix:
