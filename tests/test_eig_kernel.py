@@ -40,6 +40,19 @@ def test_random_matrices_match_lapack(kernel, n, seed, scale):
     assert matching_error(lam, np.linalg.eigvals(a)) < 1e-9
 
 
+@pytest.mark.parametrize("n", [1, 2, 6])
+def test_subnormal_matrices_match_lapack(kernel, n):
+    """Entries below DBL_MIN: the prescaling by 2^-e (e = ilogb of the largest, below -1022)
+    overflowed to inf and every eigenvalue came out NaN (a Hypothesis case, n = 1, scale 1e-300
+    times a small normal draw). Both paths: the one-matrix kernel and the lockstep batch."""
+    a = 1e-310 * np.random.default_rng(4).standard_normal((64, n, n))
+    lam, ref = kernel_eigvals(kernel, a), np.linalg.eigvals(a)
+    assert np.isfinite(lam).all() and matching_error(lam, ref) < 1e-9
+    out = np.empty(64)
+    kernel.mg_max_real_batch(64, n, np.ascontiguousarray(a).ctypes.data, out.ctypes.data)
+    assert np.isfinite(out).all() and np.abs(out - ref.real.max(axis=1)).max() <= 1e-9 * np.abs(ref).max()
+
+
 def test_badly_scaled_matrices_match_lapack(kernel):
     # balancing matters: rows/columns scaled over 12 orders of magnitude
     rng = np.random.default_rng(1)

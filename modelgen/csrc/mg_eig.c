@@ -258,10 +258,9 @@ int mg_eigvals(int n, double *a, double *wr, double *wi)
     for (int i = 0; i < n * n; i++) amax = fmax(amax, fabs(a[i]));
     double unscale = 1.0;
     if (amax > 0.0 && (amax < 1e-100 || amax > 1e100)) {
-        int e = ilogb(amax);
-        double f = ldexp(1.0, -e);
+        int e = ilogb(amax);   /* below -1022 for a subnormal amax: 2^-e itself would overflow */
         unscale = ldexp(1.0, e);
-        for (int i = 0; i < n * n; i++) a[i] *= f;
+        for (int i = 0; i < n * n; i++) a[i] = ldexp(a[i], -e);
     }
     balance(n, a);
     hessenberg(n, a);
@@ -294,9 +293,8 @@ static double prescale(int n, double *a)
         if (v > amax) amax = v;   /* NaN never counts, as with fmax */
     }
     if (amax > 0.0 && (amax < 1e-100 || amax > 1e100)) {
-        int e = ilogb(amax);
-        double f = ldexp(1.0, -e);
-        for (int i = 0; i < n * n; i++) a[i] *= f;
+        int e = ilogb(amax);   /* as mg_eigvals: exact, also for a subnormal amax */
+        for (int i = 0; i < n * n; i++) a[i] = ldexp(a[i], -e);
         return ldexp(1.0, e);
     }
     return 1.0;
