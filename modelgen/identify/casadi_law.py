@@ -31,7 +31,7 @@ import numpy as np
 import sympy as sp
 
 from ..lawsim import hold as _hold
-from ..lawsim.steady import ROOT_STEP_TOLERANCE
+from ..lawsim.steady import RELAX_STEPS, ROOT_STEP_TOLERANCE
 
 #: the input convention of the fits' simulations (shared with the generator)
 INPUT_HOLD = _hold.DEFAULT
@@ -81,14 +81,12 @@ def to_casadi(expr, symbols: dict):
 
 
 
-#: pseudo-time steps of the relaxation that starts the steady-state Newton
-#: (:func:`_relaxed`): from 1e-2 growing by 10^0.25 to 1e8, then held there
-RELAX_STEPS = tuple(10.0 ** min(-2.0 + 0.25 * k, 8.0) for k in range(56))
 
 
 def _relaxed(flow: ca.Function, others, n: int):
     """The states (n,) reached from 1 by following the law's own rates at fixed inputs and
-    parameters, ``x += h r / (1 + h |dr_i/dx_i|)`` per state over :data:`RELAX_STEPS`: small
+    parameters, ``x += h r / (1 + h |dr_i/dx_i|)`` per state over :data:`modelgen.lawsim.steady.RELAX_STEPS` (the
+    steps of :func:`modelgen.lawsim.steady.limited_relaxation`, here as casadi expressions): small
     ``h`` follows the flow, large ``h`` is the diagonal Newton step where the law relaxes
     (``dr/dx < 0``) and a step limited to ``r / |dr/dx|`` along the flow where it does not
     (a flat tail, where Newton from 1 runs away: ``z' = -a (z + tanh(z)/2 - z2 v_r)/(1 + (z -

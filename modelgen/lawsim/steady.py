@@ -133,29 +133,39 @@ def _pseudo_transient(P, z, max_iter=400):
     return z, False
 
 
-#: pseudo-time steps of the limited relaxation (:func:`_limited_relaxation`): from 1e-2
-#: growing by 10^0.25 to 1e8, then held there (as the fits' steady start,
-#: :func:`modelgen.identify.casadi_law._relaxed`)
+#: pseudo-time steps of the limited relaxation (:func:`limited_relaxation`): from 1e-2
+#: growing by 10^0.25 to 1e8, then held there (also the fits' steady start,
+#: :func:`modelgen.identify.casadi_law._relaxed`, and the load-time one)
 RELAX_STEPS = tuple(10.0 ** min(-2.0 + 0.25 * k, 8.0) for k in range(56))
 
 
-def _limited_relaxation(P, z):
-    """``z += h f / (1 + h |∂f_i/∂z_i|)`` per state over :data:`RELAX_STEPS` (a step that is
-    not finite is not taken): the flow for small ``h``, the diagonal Newton step where the law
-    relaxes and a step limited to ``f / |∂f/∂z|`` along the flow where it does not. Implicit
-    Euler's ``(I/h - J)`` turns singular on a flat tail where the rate grows with the state
+def limited_relaxation(rates, jacobian, z):
+    """``(z, converged)``: ``z += h f / (1 + h |∂f_i/∂z_i|)`` per state over :data:`RELAX_STEPS`
+    (a step that is not finite is not taken), ``f = rates(z)``, ``jacobian(z)`` its square
+    Jacobian: the flow for small ``h``, the diagonal Newton step where the law relaxes and a
+    step limited to ``f / |∂f/∂z|`` along the flow where it does not. Implicit Euler's
+    ``(I/h - J)`` turns singular on a flat tail where the rate grows with the state
     (``z' = -a (z + tanh(z)/2 - z2 v_r)/(1 + (z - z2 v_r)^4)`` from z = 1 at z2 v_r = 5: every
-    other method stopped there); this does not. Converged when the last step is below
-    :data:`TOLERANCE` (the caller polishes and tests the root)."""
+    other method stopped there), and Newton from 1 runs along the tail; this does not.
+    Converged when the last step is below :data:`TOLERANCE` (the caller polishes and tests the
+    root). One implementation for simulate's fourth start (:func:`steady_state`) and the load-time
+    steady state (:mod:`modelgen.symbolic.steady_start`); the fits' casadi start
+    (:func:`modelgen.identify.casadi_law._relaxed`) takes the same steps symbolically."""
+    z = np.asarray(z, dtype=np.float64).copy()
     dz = np.full_like(z, np.inf)
-    for h in RELAX_STEPS:
-        r = P.f(z)
-        d = np.abs(np.diag(P.J(z))) if z.size else np.zeros(0)
-        with np.errstate(all="ignore"):
+    with np.errstate(all="ignore"):
+        for h in RELAX_STEPS:
+            r = rates(z)
+            d = np.abs(np.diag(jacobian(z))) if z.size else np.zeros(0)
             dz = h * r / (1.0 + h * d)
-        if np.all(np.isfinite(dz)) and np.all(np.isfinite(z + dz)):
-            z = z + dz
-    return z, bool(np.all(np.isfinite(P.f(z))) and _converged(z, dz))
+            if np.all(np.isfinite(dz)) and np.all(np.isfinite(z + dz)):
+                z = z + dz
+        return z, bool(np.all(np.isfinite(rates(z))) and _converged(z, dz))
+
+
+def _limited_relaxation(P, z):
+    """:func:`limited_relaxation` of the free states."""
+    return limited_relaxation(P.f, P.J, z)
 
 
 def _continuation(P, z):

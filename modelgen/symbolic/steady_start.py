@@ -30,7 +30,7 @@ import sympy as sp
 # applies per parameter set (one definition, :mod:`modelgen.lawsim.steady`)
 from ..lawsim.steady import ROOT_CONDITION_LIMIT as CONDITION_LIMIT
 from ..lawsim.steady import ROOT_STEP_TOLERANCE as STEP_TOLERANCE
-from ..lawsim.steady import equilibrated_condition
+from ..lawsim.steady import equilibrated_condition, limited_relaxation
 
 TOLERANCE = 1e-9
 STATE_STARTS = (1.0, 0.5, 0.1, 10.0, 0.0)
@@ -168,6 +168,19 @@ def _relaxing_root(at, unknowns, n_mechanics: int, frictionless, found: dict, re
     return None
 
 
+def _law_starts(law_rows, law: list):
+    """Starts of the law states' Newton at the mechanics' rest: :data:`STATE_STARTS`, then the
+    state reached from 1 by the limited relaxation along the law's own rates (the fits' and
+    simulate's start, :func:`modelgen.lawsim.steady.limited_relaxation`), which crosses a flat
+    tail where Newton from every constant runs away (``z' = -a (z + tanh(z)/2 - z2 v_r)/(1 +
+    (z - z2 v_r)^4)`` at z2 v_r = 5, root 4.5001)."""
+    for value in STATE_STARTS:
+        yield np.full(len(law), value)
+    if law:
+        relaxed, _ = limited_relaxation(*_functions(law_rows, law), np.ones(len(law)))
+        yield relaxed
+
+
 def _default_root(residual: sp.Matrix, unknowns: list, defaults: dict, linear_guess: dict, n_mechanics: int,
                   frictionless: sp.Matrix) -> tuple[dict | None, str, bool]:
     """:func:`default_steady_state` before the law's relaxation is judged."""
@@ -187,8 +200,8 @@ def _default_root(residual: sp.Matrix, unknowns: list, defaults: dict, linear_gu
     if rest is None:
         return None, "the mechanics without friction have no steady state at the default parameters", False
     law_rows = at[n_mechanics:, :].xreplace(dict(zip(mech, rest)))
-    for value in STATE_STARTS:
-        states, away = _root(law_rows, law, np.full(len(law), value))
+    for start in _law_starts(law_rows, law):
+        states, away = _root(law_rows, law, start)
         asymptote |= away
         if states is None:
             continue
