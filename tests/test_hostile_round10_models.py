@@ -9,6 +9,9 @@ from scipy.optimize import brentq
 from test_hostile_round9_models import BACKENDS, _unmeasured_law
 
 import modelgen
+from modelgen import paths
+
+MODELS = paths.models_dir()
 
 TAIL_RATE = "-a*(z + 0.5*tanh(z) - z2*v_r)/(1 + (z - z2*v_r)**4) + 0*z1"
 
@@ -51,3 +54,83 @@ def test_a_steady_state_beyond_a_flat_tail_is_found_at_load(tmp_path):
         assert ev.equilibrium(sets)["z"] == pytest.approx([z for _, z in expected], rel=1e-10), backend
         assert ev.max_real(sets) == pytest.approx([e for e, _ in expected], rel=1e-8), backend
         assert ev.is_stable(sets).tolist() == [False, True], backend
+
+
+CUBIC_LAW = """
+[law]
+name = "cubic"
+inputs = ["v_r"]
+coefficient = "mu"
+
+[parameters]
+alpha = { default = 5.0, unit = "1/s", description = "rate", sign = "positive" }
+mu_a = { default = 0.3, unit = "-", description = "first root" }
+mu_b = { default = 0.5, unit = "-", description = "middle root" }
+mu_c = { default = 0.7, unit = "-", description = "third root" }
+
+[states.mu]
+rate = "-alpha*(mu - mu_a)*(mu - mu_b)*(mu - mu_c)"
+
+[measured]
+v_r = "velocity"
+coefficient = "mu"
+
+[fit]
+fixed = ["mu_a", "mu_b", "mu_c"]
+"""
+
+
+def _cubic(folder):
+    (folder / "cubic.toml").write_text(CUBIC_LAW)
+    path = folder / "m.toml"
+    path.write_text(f'[model]\nname = "hoffmann_cubic"\nmechanics = "{MODELS / "hoffmann.toml"}"\n'
+                    'friction = "cubic.toml"\n')
+    return modelgen.load_model(path)
+
+
+def test_several_relaxing_steady_states_are_named_with_their_verdicts(tmp_path):
+    """mu' = -alpha (mu - 0.3)(mu - 0.5)(mu - 0.7) relaxes at 0.3 and at 0.7 (slope -0.4 1/s at
+    both, alpha = 5). The evaluators use 0.7 (of the relaxing roots the one closest to the
+    unloaded position), where the brake flutters (+0.306 1/s; frozen-coefficient eigenvalues,
+    scipy), while at 0.3 it is stable (-0.186): this was said only in the derived notes. The
+    model now carries both roots with their verdicts and a sentence saying P(stable) is not
+    determined; every output of the study takes it from there."""
+    from test_hostile_round9_models import _frozen_hoffmann
+
+    model = _cubic(tmp_path)
+    used, other = (_frozen_hoffmann(mu, -0.4).real.max() for mu in (0.7, 0.3))
+    assert used == pytest.approx(0.30605, abs=1e-5) and other == pytest.approx(-0.18586, abs=1e-5)
+    sym = model.symbolic
+    assert [r["states"] for r in sym.steady_alternatives] == [{"mu": pytest.approx(0.7)}, {"mu": pytest.approx(0.3)}]
+    assert [r["max_real"] for r in sym.steady_alternatives] == pytest.approx([used, other], abs=1e-10)
+    assert model.evaluator("reference").max_real({"alpha": [5.0]}) == pytest.approx([used], abs=1e-10)
+    text = sym.steady_ambiguity
+    assert "steady state not unique" in text and "mu = 0.7 (brake max Re +0.306 1/s at the defaults, unstable)" in text
+    assert "also relaxing: mu = 0.3 (brake max Re -0.186 1/s at the defaults, stable)" in text, text
+    assert "P(stable) is not determined" in text
+    # a law with one relaxing root says nothing
+    assert modelgen.load_model(MODELS / "hoffmann_ostermeyer.toml").symbolic.steady_ambiguity == ""
+
+
+def test_several_relaxing_steady_states_leave_p_stable_not_determined_in_every_output(tmp_path):
+    """The study's outputs of such a model (fed its model-level facts, as the study does):
+    the adequacy verdict's P(stable) is not determined with the sentence first (console,
+    headline and report take it from there), summary.json gets a ``steady_state`` entry, and
+    every applications.csv row's reason names the roots; a model with a unique relaxing root
+    is unchanged."""
+    from types import SimpleNamespace
+
+    from modelgen.report.write import _row
+    from modelgen.uq.study import _steady_ambiguity
+
+    model = _cubic(tmp_path)
+    ms = SimpleNamespace(label="cubic", model=model, name="hoffmann_cubic", summary={}, parameter_names=(),
+                         nominal=np.array([0.306]), lower=np.array([0.3]), upper=np.array([0.31]), fe=None)
+    fit = {"p_stable_determined": True, "sentence": "", "verdict": "adequate"}
+    out = _steady_ambiguity(ms, fit)
+    assert out["p_stable_determined"] is False and out["sentence"].startswith("cubic: steady state not unique")
+    rec = SimpleNamespace(application=1, status="ok", strategy="equation-error", reason="", coulomb={}, bands={},
+                          params={}, adequacy={})
+    assert _row(ms, 0, rec, {})["reason"] == model.symbolic.steady_ambiguity
+    plain = SimpleNamespace(**{**vars(ms), "model": modelgen.load_model(MODELS / "hoffmann_ostermeyer.toml")})
+    assert _steady_ambiguity(plain, fit) is fit and _row(plain, 0, rec, {})["reason"] == ""

@@ -42,7 +42,7 @@ from .similarity import check_similarity
 from .spec import FitSpec, LawSpec, ModelSpec
 
 #: bump when the derivation changes; part of the on-disk cache key
-SYMBOLIC_VERSION = 2
+SYMBOLIC_VERSION = 3
 
 
 @dataclass
@@ -137,11 +137,34 @@ class SymbolicModel:
     equilibrium_chain: list = field(default_factory=list)
     # (eq. symbol, coefficients highest power first) of the polynomial the chain starts from
     equilibrium_polynomial: tuple | None = None
+    # the closed form's relaxing steady states at the defaults when there are several: the one
+    # used first, then the others; each {"states": law state -> value, "max_real": 1/s}
+    steady_alternatives: list = field(default_factory=list)
     parameter_defaults: dict = field(default_factory=dict)  # Symbol -> default value
     # contact quantity -> expression in params and equilibrium symbols (velocities zero)
     # at the mechanics' declared operating point; None when it declares none
     operating_point: dict | None = None
     operating_point_description: str = ""
+
+    @property
+    def steady_ambiguity(self) -> str:
+        """One sentence when the law has several relaxing steady states at the operating point
+        (defaults): which root the evaluators use, why, the others with their verdicts, and that
+        P(stable) is therefore not determined; "" when the relaxing steady state is unique."""
+        if len(self.steady_alternatives) < 2:
+            return ""
+
+        def root(entry):
+            states = ", ".join(f"{k} = {v:.6g}" for k, v in entry["states"].items())
+            value = entry["max_real"]
+            verdict = "stable" if value < 0 else "unstable" if value >= 0 else "no verdict"
+            return f"{states} (brake max Re {value:+.3g} 1/s at the defaults, {verdict})"
+
+        used, others = self.steady_alternatives[0], self.steady_alternatives[1:]
+        return (f"steady state not unique: the friction law relaxes at {len(self.steady_alternatives)} steady "
+                f"states at the operating point; every verdict uses {root(used)}, of the relaxing roots the one "
+                f"closest to the unloaded position; also relaxing: {'; '.join(root(o) for o in others)}. Which "
+                "one the brake sits at is not known from the model, so P(stable) is not determined")
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
@@ -492,7 +515,7 @@ class _Derivation:
         """The closed-form steady state (and its chain), or Newton's start without one."""
         to_eq, mad = self.to_eq, self.mad
         equation_keys = [self.where.of(u) for u in mad]
-        solution, chain, self.notes, extra, self.polynomial, gauges = _solve_equilibrium(
+        solution, chain, self.notes, extra, self.polynomial, gauges, self.alternatives = _solve_equilibrium(
             self.equations, list(mad), self.defaults, self.conditions, to_eq, self.spec, self.coords,
             _contact_coords(self.contact, self.coords, self.velocities), equation_keys, self.rigid, self.relaxes)
         self.residual = sp.Matrix(self.equations).subs(to_eq)
@@ -644,6 +667,25 @@ class _Derivation:
         }
         return {key: _tidy(value) for key, value in coupling.items()}
 
+    def _alternatives(self) -> list:
+        """:attr:`SymbolicModel.steady_alternatives`: per relaxing root at the defaults (the
+        used one first) the law states there and the brake's max Re (eigenvalues of A)."""
+        out = []
+        for values in getattr(self, "alternatives", []):
+            at = {**self.defaults, **{self.to_eq[u]: sp.Float(v) for u, v in values.items()}}
+            try:
+                A = np.array(self.A.xreplace(at).evalf(), dtype=complex)
+                max_real = float(np.linalg.eigvals(A).real.max()) if np.all(np.isfinite(A)) else float("nan")
+            except (TypeError, ValueError):
+                max_real = float("nan")
+            out.append({"states": {str(u): float(values[u]) for u in values if self.to_eq[u] in self.fstates_eq()},
+                        "max_real": max_real})
+        return out
+
+    def fstates_eq(self) -> set:
+        """The steady-state symbols of the friction law's states."""
+        return {self.to_eq[u] for u in self.fstates if u in self.to_eq}
+
     def result(self) -> SymbolicModel:
         mech, spec = self.mech, self.spec
         operating_point = None
@@ -660,6 +702,7 @@ class _Derivation:
             equations={"masses": self.masses, "forces": self.forces, "residuals": self.residuals,
                        "coefficient": self.coefficient, "rates": self.rates},
             equilibrium_notes=self.notes, equilibrium_chain=self.chain, equilibrium_polynomial=self.polynomial,
+            steady_alternatives=self._alternatives(),
             parameter_defaults=self.defaults, operating_point=operating_point,
             operating_point_description=mech.operating_point.description if mech.operating_point else "",
         )
@@ -821,7 +864,9 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
     maps every unknown to an expression in the parameters (None -> numeric fallback);
     ``chain`` is the same solution as ordered steps ``(unknown, expr in params and earlier
     unknowns)``; ``gauges`` the rigid-body coordinates held at 0 (:func:`_eliminate_linear`);
-    ``relaxes(values)`` whether the law's own dynamics relax at a root (:func:`_choose_branch`).
+    ``relaxes(values)`` whether the law's own dynamics relax at a root (:func:`_choose_branch`);
+    ``alternatives``: the values at the defaults of every valid root where the law relaxes, the
+    one used first, when there are several (else empty).
     """
     notes: list[str] = []
     order, remaining, pending, gauges, pending_keys = _eliminate_linear(equations, unknowns, avoid, keys, to_eq,
@@ -838,7 +883,7 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
         notes += [note] if note else []
     if not roots:
         notes.append("no closed form: the steady state is found by Newton iteration on the residual")
-        return None, None, notes, [], None, gauges
+        return None, None, notes, [], None, gauges, []
 
     solutions, chains = [], []
     for root in roots:
@@ -848,8 +893,8 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
             solution[unknown] = value.subs(solution)
         solutions.append(solution)
         chains.append(chain)
-    index, why = _choose_branch(solutions, defaults, conditions, to_eq, equations, spec, coords, relaxes,
-                                pending_keys[0] if pending_keys else None)
+    index, why, alternatives = _choose_branch(solutions, defaults, conditions, to_eq, equations, spec, coords,
+                                              relaxes, pending_keys[0] if pending_keys else None)
     if why:
         notes.append(why)
     chosen = solutions[index]
@@ -861,7 +906,7 @@ def _solve_equilibrium(equations, unknowns, defaults, conditions, to_eq, spec, c
     if roots[index] is not None:
         u = roots[index][0]
         polynomial = (to_eq[u], [_tidy(c.subs(to_eq)) for c in sp.Poly(owners[index], u).all_coeffs()])
-    return chosen, chains[index], notes, extra, polynomial, gauges
+    return chosen, chains[index], notes, extra, polynomial, gauges, alternatives
 
 
 def _eliminate_linear(equations, unknowns, avoid, keys, to_eq, rigid=None):
@@ -1052,8 +1097,8 @@ def _choose_branch(solutions, defaults, conditions, to_eq, equations, spec, coor
     brake stays at), then the one closest to the unloaded position. None valid: one line naming
     ``where`` (the equation the roots come from) and why each root fails."""
     if len(solutions) == 1:
-        return 0, ""
-    scored, failed = [], []
+        return 0, "", []
+    scored, failed, at = [], [], {}
     for index, solution in enumerate(solutions):
         values = _real_values(solution, defaults)
         if values is None or not _branch_valid(values, defaults, conditions, to_eq, equations):
@@ -1061,14 +1106,17 @@ def _choose_branch(solutions, defaults, conditions, to_eq, equations, spec, coor
             continue
         grows = int(relaxes is not None and not relaxes(values))
         scored.append((grows, sum(values[c] ** 2 for c in coords), index))
+        at[index] = values
     if not scored:
         why = "; ".join(f"root {i + 1}: {text}" for i, text in enumerate(failed))
         message = (f"none of the {len(solutions)} steady-state branches is real and satisfies the validity "
                    f"conditions at the default parameters ({why}): the model has no steady state there")
         raise _fail(where, message) if where else ModelFileError(message, source=str(spec.path))
     scored.sort()
+    relaxing = [at[index] for grows, _, index in scored if not grows] if relaxes is not None else []
     return scored[0][-1], _branch_why(len(solutions), conditions, len(scored),
-                                      sum(1 for grows, _, _ in scored if not grows))
+                                      sum(1 for grows, _, _ in scored if not grows)), \
+        relaxing if len(relaxing) > 1 else []
 
 
 def _branch_failure(values, defaults: dict, conditions, to_eq: dict) -> str:

@@ -479,10 +479,14 @@ def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | No
     strategies = _count(r.strategy for r in ms.records if r.strategy)
     n_fail = int(np.sum(~valid))
     reasons = _count(r.reason for r, v in zip(ms.records, valid) if not v)
-    fit = adequacy.verdict(ms.records, valid, ms.label, bool(ms.n_law_states() or ms.law_inputs), ms.brakings)
+    fit = _steady_ambiguity(ms, adequacy.verdict(ms.records, valid, ms.label,
+                                                 bool(ms.n_law_states() or ms.law_inputs), ms.brakings))
+    ambiguous = getattr(getattr(ms.model, "symbolic", None), "steady_alternatives", [])
     return {
         "label": ms.label,
         "friction_law": ms.law,
+        **({"steady_state": {"unique": False, "roots": ambiguous, "used": 0, "sentence": steady_ambiguity(ms)}}
+           if steady_ambiguity(ms) else {}),
         "adequacy": fit,
         "friction_law_states": ms.n_law_states(),
         "bands": list(ms.band_names()),
@@ -534,6 +538,22 @@ def _count(keys) -> dict:
     for key in keys:
         counts[key] = counts.get(key, 0) + 1
     return counts
+
+
+def steady_ambiguity(ms: ModelStudy) -> str:
+    """The model's sentence on several relaxing steady states at its operating point
+    (:attr:`modelgen.symbolic.derive.SymbolicModel.steady_ambiguity`), "" when unique."""
+    return getattr(getattr(ms.model, "symbolic", None), "steady_ambiguity", "") or ""
+
+
+def _steady_ambiguity(ms: ModelStudy, fit: dict) -> dict:
+    """``fit`` (the adequacy verdict) with P(stable) not determined and the sentence first
+    when the law's relaxing steady state at the operating point is not unique."""
+    text = steady_ambiguity(ms)
+    if not text:
+        return fit
+    sentence = f"{ms.label}: {text}." + (f" {fit['sentence']}" if fit.get("sentence") else "")
+    return {**fit, "p_stable_determined": False, "sentence": sentence}
 
 
 def _p_stable_summary(ms: ModelStudy, fit: dict) -> dict:
