@@ -201,6 +201,19 @@ LAW_GROWS = ("steady state where the friction law's own dynamics grow (largest e
              "relaxes is not known for this set (not evaluated)")
 
 
+#: the same for a closed-form steady state: the branch chosen at the defaults (one where the law
+#: relaxes) is, for this set, one where it grows (:func:`law_grows`)
+LAW_GROWS_CLOSED = ("steady state where the friction law's own dynamics grow (largest eigenvalue of the law's block "
+                    "of the state matrix {value:+.3g} 1/s), while at the default parameters the closed form's "
+                    "branch is one where they relax: for this set the branch is no operating point a brake stays "
+                    "at (not evaluated)")
+
+
+def law_growth_reason(newton: bool) -> str:
+    """The reason template of a set whose steady state is one where the law grows."""
+    return LAW_GROWS if newton else LAW_GROWS_CLOSED
+
+
 def law_grows(A: np.ndarray, index) -> np.ndarray:
     """Largest real part (N,) of the eigenvalues of the friction law's own block of the
     first-order state matrices ``A`` (N, n, n) -- the rows and columns ``index`` of the law

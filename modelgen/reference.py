@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .evaluator import LAW_GROWS, Evaluator, law_grows, law_signs, sort_descending
+from .evaluator import Evaluator, law_growth_reason, law_grows, law_signs, sort_descending
 from .lawsim.steady import NOT_A_ROOT, is_root_batch
 from .symbolic.numeric import vector_function
 
@@ -61,8 +61,11 @@ class ReferenceEvaluator(Evaluator):
         self._reasons = [reason for reason, _ in sym.validity]
         self._conditions = vector_function([expr for _, expr in sym.validity], both)
         self._law_index = [list(sym.states).index(s) for s in sym.friction_states]
-        self._tracks = False            # Newton's root checked for a law that grows (GeneratedEvaluator)
-        if self._closed is None and self._law_index:
+        # each set's steady state (Newton's root or the closed form's branch) checked for a law
+        # that grows, when at the defaults it is one where the law relaxes (GeneratedEvaluator)
+        self._tracks = False
+        self._grows_reason = law_growth_reason(self._closed is None)
+        if self._law_index:
             d = np.array([[self.defaults[name]] for name in self.parameter_names])
             X, valid, _ = self._steady(d)
             A = self._A(np.vstack([d, X]), 1).reshape(self.n_finite, self.n_finite, 1).transpose(2, 0, 1)
@@ -98,7 +101,7 @@ class ReferenceEvaluator(Evaluator):
             A = self._A(np.vstack([P[:, idx], X[:, idx]]), idx.size)
             grows = law_grows(A.reshape(self.n_finite, self.n_finite, idx.size).transpose(2, 0, 1), self._law_index)
             hit = np.isfinite(grows)
-            reason[idx[hit]] = [LAW_GROWS.format(value=v) for v in grows[hit]]
+            reason[idx[hit]] = [self._grows_reason.format(value=v) for v in grows[hit]]
         valid = reason == ""
         X[:, ~valid] = np.nan
         return X, valid, reason.astype(str)

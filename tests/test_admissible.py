@@ -258,12 +258,16 @@ def test_an_application_whose_fitted_law_is_itself_unstable_is_never_counted_as_
     evaluator.law_signs = ()
     step = study._EvaluatorStep(evaluator, "auto")
     nominal = step.max_real(params)
-    assert np.all(np.isfinite(nominal)) and nominal[1] > 0   # the model would call it unstable ("squeal")
+    # the evaluator refuses it itself now: the closed form's branch is one where the law grows
+    # (before, its max Re was finite and positive: the model would have called it "squeal")
+    assert np.isfinite(nominal[0]) and np.isnan(nominal[1])
+    assert "friction law's own dynamics grow" in evaluator.validity(params)[1][1]
     values = nominal[:, None].copy()
     out = study._mark_unstable_laws(model.law, records, nominal, values, raw, np.ones(2), 0, names, step)
     assert records[0].status == "ok" and out[0] == nominal[0]
     assert records[1].status == "inadmissible" and np.isnan(out[1]) and np.isnan(values[1, 0])
     assert "the fitted law itself is unstable" in records[1].reason and "not brake squeal" in records[1].reason
+    assert "closed form's branch" in records[1].reason, records[1].reason
 
 
 FE_COULOMB = ROOT / "tests" / "data" / "fe_hoffmann" / "hoffmann_matrix_coulomb.toml"

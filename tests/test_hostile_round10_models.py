@@ -134,3 +134,52 @@ def test_several_relaxing_steady_states_leave_p_stable_not_determined_in_every_o
     assert _row(ms, 0, rec, {})["reason"] == model.symbolic.steady_ambiguity
     plain = SimpleNamespace(**{**vars(ms), "model": modelgen.load_model(MODELS / "hoffmann_ostermeyer.toml")})
     assert _steady_ambiguity(plain, fit) is fit and _row(plain, 0, rec, {})["reason"] == ""
+
+
+QUAD_LAW = """
+[law]
+name = "quad"
+inputs = ["v_r"]
+coefficient = "mu"
+
+[parameters]
+alpha = { default = 5.0, unit = "1/s", description = "rate", sign = "positive" }
+mu_a = { default = 0.2, unit = "-", description = "first root" }
+mu_b = { default = 0.35, unit = "-", description = "second root" }
+
+[states.mu]
+rate = "-alpha*(mu - mu_a)*(mu - mu_b)"
+"""
+
+
+@pytest.mark.slow
+def test_a_closed_form_branch_where_the_law_grows_is_not_read_as_squeal(tmp_path):
+    """Closed form (degree 2): the branch chosen at the defaults is mu = mu_b = 0.35, where the
+    law relaxes (-alpha (mu_b - mu_a) = -0.75 1/s). With mu_a = 0.38, 0.5, 0.6 the same branch
+    is one where the law grows (+0.15, +0.75, +1.25 1/s) and every evaluator gave exactly that
+    as the brake's max Re (unstable). Such a set is now invalid with the reason, NaN, as the
+    Newton path's; the sets where the branch relaxes keep the frozen-coefficient values."""
+    from test_hostile_round9_models import _frozen_hoffmann
+
+    (tmp_path / "quad.toml").write_text(QUAD_LAW)
+    path = tmp_path / "m.toml"
+    path.write_text(f'[model]\nname = "hoffmann_quad"\nmechanics = "{MODELS / "hoffmann.toml"}"\n'
+                    'friction = "quad.toml"\n')
+    model = modelgen.load_model(path)
+    assert model.symbolic.equilibrium is not None
+    swapped = (0.38, 0.5, 0.6)
+    sets = {"mu_a": [0.2, 0.3, *swapped]}
+    relaxing = [_frozen_hoffmann(0.35, -5.0 * (0.35 - a)).real.max() for a in (0.2, 0.3)]
+    growing = [-5.0 * (0.35 - a) for a in swapped]
+    assert max(relaxing) < 0 and growing == pytest.approx([0.15, 0.75, 1.25])
+    for backend in BACKENDS:
+        ev = model.evaluator(backend)
+        values = ev.max_real(sets)
+        assert values[:2] == pytest.approx(relaxing, abs=1e-10), backend
+        assert np.isnan(values[2:]).all(), (backend, values)
+        assert ev.is_stable(sets).tolist() == [True, True, False, False, False], backend
+        valid, reason = ev.validity(sets)
+        assert valid.tolist() == [True, True, False, False, False], backend
+        for text, slope in zip(reason[2:], growing):
+            assert "friction law's own dynamics grow" in text and f"{slope:+.3g} 1/s" in text, (backend, text)
+            assert "closed form's branch" in text, text

@@ -31,7 +31,7 @@ import numpy as np
 
 from .. import paths, staleness
 from ..errors import BuildError, UserError
-from ..evaluator import LAW_GROWS, Evaluator, law_grows, law_signs, sort_descending
+from ..evaluator import Evaluator, law_growth_reason, law_grows, law_signs, sort_descending
 from ..runtime.modules import UnusableModule, import_generated
 from . import numeric, render
 from .backend import get as get_backend
@@ -209,23 +209,25 @@ class GeneratedEvaluator(Evaluator):
             hit = np.isfinite(grows) & ~bad
             if hit.any():
                 why = why.copy()
-                why[hit] = [LAW_GROWS.format(value=v) for v in grows[hit]]
+                template = law_growth_reason(bool(getattr(self.module, "NEWTON", False)))
+                why[hit] = [template.format(value=v) for v in grows[hit]]
                 p = p.copy()
                 p[:, hit] = np.array([self.defaults[name] for name in self.parameter_names])[:, None]
         return p, why
 
     def _tracks_law_branch(self) -> bool:
         """Whether each set's steady state is checked for a root where the friction law's own
-        dynamics grow (:func:`~modelgen.evaluator.law_grows`): a model whose steady state Newton
-        finds per set, from a start that at the default parameters is a root where the law's
-        states relax. Newton follows the root nearest that start; where the parameters move the
-        roots so that it is one where the law grows, the set is invalid with the reason
-        :data:`~modelgen.evaluator.LAW_GROWS` instead of the law's own growth read as squeal."""
+        dynamics grow (:func:`~modelgen.evaluator.law_grows`): a model whose steady state at the
+        default parameters is a root where the law's states relax -- Newton's (which follows the
+        root nearest that start) or the closed form's branch (one expression for every set).
+        Where the parameters move the roots so that it is one where the law grows, the set is
+        invalid with the reason :data:`~modelgen.evaluator.LAW_GROWS` (Newton) or
+        :data:`~modelgen.evaluator.LAW_GROWS_CLOSED` instead of the law's own growth read as squeal."""
         tracks = getattr(self, "_tracks", None)
         if tracks is None:
             tracks = False
             self._law_index = [self.state_names.index(name) for name in self.law_state_names]
-            if getattr(self.module, "NEWTON", False) and self._law_index:
+            if self._law_index:
                 d = np.array([[self.defaults[name]] for name in self.parameter_names])
                 A = self._set_major("state_matrix", d, (self.n_finite, self.n_finite))
                 tracks = bool(np.isfinite(A).all() and np.isnan(law_grows(A, self._law_index)[0]))

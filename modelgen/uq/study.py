@@ -420,6 +420,7 @@ def _mark_unstable_laws(law, records, nominal, values, raw, scale, peak, names, 
     (matrix models), are not checked here (their fits are checked at the tribometer's
     operating point). Returns the nominal max Re with those applications NaN."""
     n_law = len(law.state_names)
+    _mark_law_growth(law, records, nominal, values, raw, scale, peak, names, step)
     check = np.flatnonzero(np.isfinite(nominal))
     state_matrix = getattr(getattr(step, "evaluator", None), "state_matrix", None)
     if not n_law or not check.size or state_matrix is None:
@@ -438,6 +439,31 @@ def _mark_unstable_laws(law, records, nominal, values, raw, scale, peak, names, 
         records[i].reason = (f"the fitted law itself is unstable at the model's operating point (its own dynamics "
                              f"grow at {value:+.3g} 1/s; max Re {m:+.3g} 1/s): not brake squeal")
     return _left_out(nominal, values, check[unstable])
+
+
+def _mark_law_growth(law, records, nominal, values, raw, scale, peak, names, step) -> None:
+    """Applications the evaluator itself left out (NaN) because their steady state is one
+    where the fitted law's own dynamics grow (:data:`modelgen.evaluator.LAW_GROWS`, and
+    ``LAW_GROWS_CLOSED`` for a closed form's branch) are ``inadmissible`` with that reason, as
+    :func:`_mark_unstable_laws` marks those it finds: reported, never brake squeal, never a
+    silent gap."""
+    validity = getattr(getattr(step, "evaluator", None), "validity", None)
+    rows = np.flatnonzero(~np.isfinite(nominal))
+    rows = rows[[records[i].usable for i in rows]] if rows.size else rows
+    if not law.state_names or validity is None or not rows.size:
+        return
+    params = _model_units(law, {k: raw[rows][:, peak, j] for j, k in enumerate(names)}, scale[rows])
+    _, reasons = validity(params)
+    for i, text in zip(rows, reasons):
+        if str(text).startswith(LAW_GROWTH_PREFIX):
+            records[i].status = "inadmissible"
+            records[i].reason = (f"the fitted law itself is unstable at the model's operating point ({text}): "
+                                 "not brake squeal")
+            values[i] = np.nan
+
+
+#: how :data:`modelgen.evaluator.LAW_GROWS` and ``LAW_GROWS_CLOSED`` begin
+LAW_GROWTH_PREFIX = "steady state where the friction law's own dynamics grow"
 
 
 def _left_out(nominal: np.ndarray, values: np.ndarray, rows: np.ndarray) -> np.ndarray:
