@@ -56,13 +56,16 @@ def test_models_differing_only_in_defaults_get_their_own_entries_and_branches(tm
     at = {"mu_a": np.array([0.3]), "mu_b": np.array([0.5])}        # the same parameter set for both
     p, s = plain.evaluator("reference"), swapped.evaluator("reference")
     # each keeps the root that relaxes at its own defaults: mu_b (0.5) for the plain file, mu_a
-    # for the swapped one; at one parameter set the two branches give the two roots
+    # for the swapped one; at one parameter set the two branches give the two roots -- the
+    # swapped one's (0.3) is where the law grows there, so that set is invalid for it (below)
     assert p.equilibrium(at)["mu"][0] == pytest.approx(0.5, rel=1e-14)
-    assert s.equilibrium(at)["mu"][0] == pytest.approx(0.3, rel=1e-14)
+    assert np.isnan(s.equilibrium(at)["mu"][0])
     # at its own defaults each is the relaxing root 0.5 with the law's eigenvalue -a |mu_a - mu_b|
     for ev in (p, s):
         assert ev.equilibrium({})["mu"][0] == pytest.approx(0.5, rel=1e-14)
         assert np.allclose(np.sort_complex(ev.eigenvalues({})[0]), _expected(0.3, 0.5), atol=1e-12)
-    # the swapped branch at the plain defaults is the root where the law grows: +a |mu_a - mu_b|
-    grows = np.sort_complex(s.eigenvalues(at)[0])
-    assert grows.real.max() == pytest.approx(2.0 * 0.2, rel=1e-12)
+    # the swapped branch at the plain defaults is the root where the law grows, +a |mu_a - mu_b|
+    # = +0.4 1/s: invalid with that reason (it was read as the brake's max Re), NaN
+    assert np.isnan(s.eigenvalues(at)[0]).all()
+    reason = s.validity(at)[1][0]
+    assert "friction law's own dynamics grow" in reason and "+0.4 1/s" in reason, reason
