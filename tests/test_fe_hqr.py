@@ -174,9 +174,13 @@ def test_the_reduced_model_takes_dlahqr_and_one_point_per_call_equals_the_batch(
 
 def test_the_blas_limit_covers_scipys_own_blas_loaded_after_numpy():
     """numpy and scipy wheels each bundle an OpenBLAS; dlahqr's Hessenberg step runs scipy's. A
-    limit set up before scipy.linalg was loaded left scipy's library at its own thread count."""
+    limit set up before scipy.linalg was loaded left scipy's library at its own thread count: a
+    limit entered once scipy is in use covers it, also after an earlier limit without scipy."""
     code = ("import numpy\n"
             "from modelgen.runtime.blas import blas_threads\n"
+            "with blas_threads(1):\n"
+            "    pass\n"
+            "import scipy.sparse\n"
             "with blas_threads(1):\n"
             "    import scipy.linalg\n"
             "    from threadpoolctl import threadpool_info\n"

@@ -40,5 +40,8 @@ def test_a_parameter_on_its_bound_is_a_reason_not_a_warning(nonlaw, application)
         warnings.simplefilter("error", RuntimeWarning)
         fit = fit_application(nonlaw[application], law)
     assert fit.status == "non-identifiable" and fit.strategy == "output-error"
-    assert "the fit ran onto the bound of a (stepped to 0)" in fit.reason
-    assert fit.diagnostics["rel_se_a"] == np.inf and np.isnan(fit.params["a"])
+    # started on the data's scale (docs/identification.md, *The data's units*) the fit no longer
+    # runs a onto its bound on these applications; either way a is named, NaN, and no warning
+    assert ("the fit ran onto the bound of a (stepped to 0)" in fit.reason
+            or "a, " in fit.reason and "not determined by the data" in fit.reason), fit.reason
+    assert not fit.diagnostics["rel_se_a"] <= 1.0 and np.isnan(fit.params["a"])

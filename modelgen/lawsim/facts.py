@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 #: law as ``reduce(maximum, [...])``); made once per process, a copy for each function
 _NAMESPACE: dict | None = None
 #: bump when what :func:`build` stores changes (part of the facts' cache key)
-FACTS_VERSION = 1
+FACTS_VERSION = 2
 
 
 class SourceFunction:
@@ -126,6 +126,7 @@ class LawFacts:
     operating_point: dict | None = None
     library: object = None
     library_error: str | None = None
+    steady_alternatives: list = field(default_factory=list)
     spec: object = field(default=None, repr=False)
     loader: object = field(default=None, repr=False)
     _symbolic: object = field(default=None, repr=False)
@@ -252,4 +253,5 @@ def build(law, spec=None, symbolic=None) -> LawFacts:
         admissible_plain={"bounds": dict(spec_adm.get("bounds", {})), "relax": bool(spec_adm.get("relax")),
                           "n_conditions": len(spec_adm.get("conditions", []))},
         functions=functions, unit_content=law_content(law), coefficient_symbols=tuple(x.name for x in needed),
-        operating_point=_operating_point(symbolic), spec=spec, _symbolic=law)
+        operating_point=_operating_point(symbolic), spec=spec, _symbolic=law,
+        steady_alternatives=list(getattr(symbolic, "steady_alternatives", None) or []))

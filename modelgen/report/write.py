@@ -75,7 +75,10 @@ def _columns(result, taken: set[str]) -> tuple[list[str], list[str], dict[str, s
 
 def _row(ms, i: int, rec, names: dict[str, str]) -> dict:
     # several relaxing steady states at the operating point: every row says so
-    ambiguity = getattr(getattr(getattr(ms, "model", None), "symbolic", None), "steady_ambiguity", "") or ""
+    from ..lawsim.roots import steady_ambiguity
+
+    ambiguity = steady_ambiguity(getattr(getattr(ms, "model", None), "facts", None) and
+                                 getattr(ms.model.facts, "steady_alternatives", None) or [])
     row = {"model": ms.name, "application": rec.application, "status": rec.status,
            "strategy": rec.strategy, "reason": "; ".join(t for t in (rec.reason, ambiguity) if t)}
     row.update({k: rec.coulomb.get(k) for k in ("mu_mean", "mu_min", "mu_max")})

@@ -148,23 +148,10 @@ class SymbolicModel:
 
     @property
     def steady_ambiguity(self) -> str:
-        """One sentence when the law has several relaxing steady states at the operating point
-        (defaults): which root the evaluators use, why, the others with their verdicts, and that
-        P(stable) is therefore not determined; "" when the relaxing steady state is unique."""
-        if len(self.steady_alternatives) < 2:
-            return ""
+        """:func:`modelgen.lawsim.roots.steady_ambiguity` of :attr:`steady_alternatives`."""
+        from ..lawsim.roots import steady_ambiguity
 
-        def root(entry):
-            states = ", ".join(f"{k} = {v:.6g}" for k, v in entry["states"].items())
-            value = entry["max_real"]
-            verdict = "stable" if value < 0 else "unstable" if value >= 0 else "no verdict"
-            return f"{states} (brake max Re {value:+.3g} 1/s at the defaults, {verdict})"
-
-        used, others = self.steady_alternatives[0], self.steady_alternatives[1:]
-        return (f"steady state not unique: the friction law relaxes at {len(self.steady_alternatives)} steady "
-                f"states at the operating point; every verdict uses {root(used)}, of the relaxing roots the one "
-                f"closest to the unloaded position; also relaxing: {'; '.join(root(o) for o in others)}. Which "
-                "one the brake sits at is not known from the model, so P(stable) is not determined")
+        return steady_ambiguity(self.steady_alternatives)
 
     @property
     def parameter_names(self) -> tuple[str, ...]:

@@ -508,7 +508,7 @@ def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | No
     from ..data.reasons import reason_applications
     fit = _steady_ambiguity(ms, adequacy.verdict(ms.records, valid, ms.label,
                                                  bool(ms.n_law_states() or ms.law_inputs), ms.brakings))
-    ambiguous = getattr(getattr(ms.model, "symbolic", None), "steady_alternatives", [])
+    ambiguous = steady_alternatives(ms)
     return {
         "label": ms.label,
         "friction_law": ms.law,
@@ -569,10 +569,20 @@ def _count(keys) -> dict:
     return counts
 
 
+def steady_alternatives(ms: ModelStudy) -> list:
+    """The relaxing steady states of the model's law at the operating point, from its
+    sympy-free facts (:attr:`modelgen.lawsim.facts.LawFacts.steady_alternatives`); [] for a
+    model without them (a matrix model)."""
+    facts = getattr(ms.model, "facts", None)
+    return list(getattr(facts, "steady_alternatives", None) or [])
+
+
 def steady_ambiguity(ms: ModelStudy) -> str:
-    """The model's sentence on several relaxing steady states at its operating point
-    (:attr:`modelgen.symbolic.derive.SymbolicModel.steady_ambiguity`), "" when unique."""
-    return getattr(getattr(ms.model, "symbolic", None), "steady_ambiguity", "") or ""
+    """The sentence of a law with several relaxing steady states at the operating point
+    (:func:`modelgen.lawsim.roots.steady_ambiguity`), "" when unique."""
+    from ..lawsim.roots import steady_ambiguity as sentence
+
+    return sentence(steady_alternatives(ms))
 
 
 def _steady_ambiguity(ms: ModelStudy, fit: dict) -> dict:
