@@ -10,20 +10,7 @@ import pandas as pd
 
 from modelgen.cli import main
 from modelgen.data import open_procedure, open_profiled
-
-PROFILE = """
-[file]
-separator = ","
-[applications]
-split = "column"
-column = "application"
-[columns]
-time = { column = "time" }
-mu = { column = "mu" }
-temperature = { column = "temperature" }
-normal_force = { column = "normal_force" }
-velocity = { column = "velocity" }
-"""
+from test_text_application_ids import PROFILE   # the same reading profile: split = "column"
 
 
 def _table(first: int, n_apps: int = 3, n: int = 150) -> pd.DataFrame:

@@ -509,11 +509,12 @@ def _summarise(ms: ModelStudy, opts: StudyOptions, block: tuple[float, str] | No
     fit = _steady_ambiguity(ms, adequacy.verdict(ms.records, valid, ms.label,
                                                  bool(ms.n_law_states() or ms.law_inputs), ms.brakings))
     ambiguous = steady_alternatives(ms)
+    ambiguity = steady_ambiguity(ms) if ambiguous else ""
     return {
         "label": ms.label,
         "friction_law": ms.law,
-        **({"steady_state": {"unique": False, "roots": ambiguous, "used": 0, "sentence": steady_ambiguity(ms)}}
-           if steady_ambiguity(ms) else {}),
+        **({"steady_state": {"unique": False, "roots": ambiguous, "used": 0, "sentence": ambiguity}}
+           if ambiguity else {}),
         "adequacy": fit,
         "friction_law_states": ms.n_law_states(),
         "bands": list(ms.band_names()),
