@@ -55,6 +55,10 @@ def _preparation_lines(prep: dict, n_apps: int) -> list[str]:
     if prep.get("n_resampled") or prep.get("applications_resampled"):
         lines.append(f"resampled     {_count(prep['applications_resampled'], 'application')} with irregular time "
                      f"stamps onto a uniform grid; {_count(prep['n_resampled'], 'sample')} interpolated between stamps")
+    if prep.get("n_duplicates"):
+        lines.append(f"duplicates    {_count(prep['n_duplicates'], 'row')} dropped as exact duplicates of the row "
+                     "before (the same time stamp and values) in "
+                     f"{_count(prep['applications_deduplicated'], 'application')}")
     if prep["n_time_filled"]:
         lines.append(f"time stamps   {_count(prep['n_time_filled'], 'missing time stamp')} taken from the uniform grid")
     off = prep["force_offset_n"]

@@ -1417,6 +1417,7 @@ class Procedure:
             "options": self.options.describe(),
             **_preparation_totals([a.decisions() for a in ok]),
             "n_rows": int(sum(r["n_rows"] for r in records)),
+            **_duplicates_dropped([a.preparation for a in self.index if a.preparation is not None]),
             **_applications_prepared(ok, [a.decisions() for a in ok]),
             "force_offset_n": _estimated_offsets([r["force_offset_n"] for r in records]),
             "force_offset_policy": self.options.force_offset,
@@ -1477,6 +1478,13 @@ _PREPARATION_TOTALS = ("n_rows", "n_analysed", "trimmed_before", "trimmed_after"
 def _preparation_totals(records: list[dict]) -> dict:
     """Each of :data:`_PREPARATION_TOTALS` summed over the applications' decision records."""
     return {k: int(sum(r[k] for r in records)) for k in _PREPARATION_TOTALS}
+
+
+def _duplicates_dropped(preparations: list) -> dict:
+    """Rows dropped as exact duplicates (the same stamp and values as the row before) over all
+    applications, failed ones included (their rows are dropped too), and in how many."""
+    counts = [p.n_duplicates for p in preparations]
+    return {"n_duplicates": int(sum(counts)), "applications_deduplicated": sum(1 for c in counts if c)}
 
 
 def _applications_prepared(index: list[ApplicationSummary], records: list[dict]) -> dict:
@@ -1596,6 +1604,7 @@ def _application_record(a: ApplicationSummary) -> dict:
     rate, its source and metadata (if from a profile's file) and its decisions."""
     return {"id": a.id, "first_row": a.first_row, "status": a.status,
             "reason": a.reason, "rate_hz": a.rate_hz,
+            "n_duplicates": a.preparation.n_duplicates if a.preparation is not None else 0,
             **({"source": a.source, "metadata": a.metadata} if a.source else {}),
             **a.decisions()}
 

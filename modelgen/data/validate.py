@@ -4,6 +4,8 @@
 records every decision in a :class:`Preparation`; :func:`apply_preparation` turns the
 rows into the analysed arrays. The order (documented in ``docs/data.md``):
 
+0. rows that repeat the row before them exactly (the same stamp and values: a row the
+   logger wrote twice) are dropped, counted and noted (:func:`duplicate_rows`);
 1. fewer than :data:`MIN_SAMPLES` rows: failed;
 2. the loaded phase from the normal force (:mod:`.contact`); rows before and after it
    are trimmed and counted, and so are rows with a non-finite value at its two ends
@@ -33,8 +35,8 @@ import numpy as np
 from .contact import Phase, force_offset, loaded_phase
 from .options import ReadOptions
 from .spikes import spikes
-from .timegrid import (GAP_FACTOR, GRID_TOLERANCE, ON_STAMP, TimeFrame, interpolate, interpolation, row_numbers,
-                       sampling_step, time_frame, where)
+from .timegrid import (GAP_FACTOR, GRID_TOLERANCE, ON_STAMP, FileLines, TimeFrame, interpolate, interpolation,
+                       row_numbers, sampling_step, time_frame, where)
 
 __all__ = ["MIN_SAMPLES", "GAP_FACTOR", "GRID_TOLERANCE", "MU_RANGE", "ABSOLUTE_ZERO_C",
            "Preparation", "prepare_application", "apply_preparation", "READER_COLUMNS"]
@@ -104,6 +106,12 @@ class Preparation:
     n_resampled: int = 0               # grid samples interpolated between two stamps
     absent: tuple = ()                 # signals the source does not hold (not checked, all NaN)
     n_negative_velocity: int = 0       # analysed samples with a negative velocity: analysed as the speed |v|
+    duplicates: np.ndarray = field(default_factory=lambda: NO_ROWS)   # rows dropped as exact repeats (row positions)
+
+    @property
+    def n_duplicates(self) -> int:
+        """Rows dropped as exact duplicates of the row before them (:func:`duplicate_rows`)."""
+        return int(self.duplicates.size)
 
     @property
     def n_rows_inserted(self) -> int:
@@ -129,7 +137,7 @@ class Preparation:
     def record(self) -> dict:
         """The :data:`READER_COLUMNS` of this application."""
         values = {"n_rows": self.n_rows, "n_analysed": self.n_analysed, "trimmed_before": self.start,
-                  "trimmed_after": self.n_rows - self.stop, "n_bridged": self.n_bridged,
+                  "trimmed_after": self.n_rows - self.n_duplicates - self.stop, "n_bridged": self.n_bridged,
                   "n_nonfinite": self.n_nonfinite, "n_spikes": self.n_spikes,
                   "n_excursions": self.n_excursions, "n_rows_inserted": self.n_rows_inserted,
                   "n_time_filled": self.n_time_filled, "n_resampled": self.n_resampled,
@@ -190,7 +198,9 @@ def _offset(prep: Preparation, force: np.ndarray, phase: Phase, opts: ReadOption
 
 
 def apply_preparation(arrays: dict, prep: Preparation) -> dict:
-    """The analysed arrays: column -> float64 (m,) (owned copies), missing samples NaN."""
+    """The analysed arrays: column -> float64 (m,) (owned copies), missing samples NaN; the
+    rows dropped as exact duplicates (:attr:`Preparation.duplicates`) are left out first."""
+    arrays = _without_duplicates(arrays, prep.duplicates)
     out = {k: np.array(arrays[k][prep.start:prep.stop], dtype=np.float64) for k in SIGNALS}
     if prep.resample is not None:
         out = _resampled(out, prep.resample)
@@ -714,6 +724,55 @@ def too_short(n: int, time: np.ndarray, absent=()) -> Preparation:
         [f"too short: {n} sample(s), need at least {MIN_SAMPLES}"], _rate(sampling_step(time)))
 
 
+def duplicate_rows(arrays: dict) -> np.ndarray:
+    """Positions (int64) of the rows that repeat the row before them exactly: the same finite
+    time stamp and the same value in every other signal read (bit for bit; a missing value
+    equals a missing value), as a logger that writes a row twice leaves it. A row with the
+    same stamp and another value is no duplicate (the time check refuses it, naming it), and
+    neither is an exact copy among rows that share a stamp with such a row (a time column
+    rounded coarser than the sampling, where equal rows are distinct samples)."""
+    time = np.asarray(arrays["time"], dtype=np.float64)
+    if time.size < 2:
+        return NO_ROWS
+    same = (time[1:] == time[:-1]) & np.isfinite(time[1:])
+    if not same.any():
+        return NO_ROWS
+    copy = same.copy()
+    for name in VALUES:
+        v = np.asarray(arrays[name], dtype=np.float64)
+        copy &= (v[1:] == v[:-1]) | (np.isnan(v[1:]) & np.isnan(v[:-1]))
+    other = same & ~copy
+    if other.any():
+        # rows sharing one stamp of which one holds other values (a time column coarser than
+        # the sampling): none of them is a row written twice, the time check names the stamp
+        run = np.cumsum(~same)             # the pairs of one run of equal stamps share a number
+        copy &= ~np.isin(run, run[other])
+    found = np.flatnonzero(copy) + 1
+    return found.astype(np.int64) if found.size else NO_ROWS
+
+
+def _without_duplicates(arrays: dict, duplicates: np.ndarray) -> dict:
+    """``arrays`` without the rows at ``duplicates`` (the arrays themselves when there are none)."""
+    if not duplicates.size:
+        return arrays
+    return {k: np.delete(np.asarray(arrays[k]), duplicates) for k in SIGNALS}
+
+
+def _kept_rows(first_row, n: int, duplicates: np.ndarray) -> FileLines:
+    """The file rows of an application's ``n`` rows without the dropped ``duplicates``, so that
+    every message names the row as in the file."""
+    lines = first_row if isinstance(first_row, FileLines) else FileLines(first_row + np.arange(n, dtype=np.int64))
+    return lines[np.delete(np.arange(n), duplicates)]
+
+
+def _duplicates_note(duplicates: np.ndarray, first_row) -> str:
+    """The reader's note on the rows dropped as exact duplicates: how many, and the first."""
+    first = row_numbers(first_row, int(duplicates[0]), int(duplicates[0]) + 1)
+    label = first.label(0) if isinstance(first, FileLines) else f"row {int(first[0])}"
+    return (f"{duplicates.size} duplicated row(s) dropped, the first at {label} (the same time stamp and values "
+            "as the row before: a row the logger wrote twice)")
+
+
 def prepare_application(arrays: dict, first_row, options: ReadOptions | None = None,
                         absent=()) -> Preparation:
     """Decide what of one application is analysed.
@@ -723,8 +782,22 @@ def prepare_application(arrays: dict, first_row, options: ReadOptions | None = N
     profile reads them: blank lines, repeated headers and a second file inside); absent:
     names of signals the source does not hold (all NaN, not
     checked; without a normal force every row is the loaded phase). Never raises for a
-    problem of the data: a failed :class:`Preparation` carries the reason.
+    problem of the data: a failed :class:`Preparation` carries the reason. Rows that repeat
+    the row before them exactly (:func:`duplicate_rows`) are dropped first, counted
+    (:attr:`Preparation.duplicates`) and noted.
     """
+    n = len(arrays["time"])
+    duplicates = duplicate_rows(arrays) if n >= MIN_SAMPLES else NO_ROWS
+    if not duplicates.size:
+        return _prepare(arrays, first_row, options, absent)
+    prep = _prepare(_without_duplicates(arrays, duplicates), _kept_rows(first_row, n, duplicates), options, absent)
+    prep.n_rows, prep.duplicates = n, duplicates
+    prep.notes.insert(0, _duplicates_note(duplicates, first_row))
+    return prep
+
+
+def _prepare(arrays: dict, first_row, options: ReadOptions | None, absent) -> Preparation:
+    """:func:`prepare_application` of rows without exact duplicates."""
     opts = options or ReadOptions()
     time, force = arrays["time"], arrays["normal_force"]
     n = time.size
