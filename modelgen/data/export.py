@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import DataFileError
+from .grouping import grouped_value
 from .read import ISO_STAMP, ISO_ZONE
 
 _KEY_VALUE = re.compile(r"^\s*([A-Za-z][^:=\\]{0,60}?)\s*(?::(?![\\\d])|=)\s*(.*?)\s*$")
@@ -109,12 +110,19 @@ def missing_markers() -> frozenset:
 
 
 def _number(text: str, decimal: str) -> float:
+    """The number a field holds (a missing-value marker: NaN); a number with a thousands
+    separator grouped unambiguously (:func:`.grouping.grouped_value`) is read without it.
+    Raises ValueError for any other text."""
     text = text.strip().strip('"')
     if text in missing_markers():
         return float("nan")
-    if decimal == ",":
-        text = text.replace(",", ".")
-    return float(text)
+    try:
+        return float(text.replace(",", ".") if decimal == "," and "." not in text else text)
+    except ValueError:
+        value = grouped_value(text, decimal)
+        if isinstance(value, float):
+            return value
+        raise ValueError(value or text) from None
 
 
 def _is_data(fields: list[str], width: int, decimal: str, probe: int) -> bool:
@@ -169,15 +177,17 @@ def _column_values(rows: list[list[str]], index: int, decimal: str, name: str, l
             texts = [t.replace(",", ".") for t in texts]
         return np.array([t if t.strip().strip('"') not in markers else "nan" for t in texts], dtype=np.float64)
     except ValueError:
-        for k, t in enumerate(texts):
+        out = np.empty(len(rows))
+        for k, row in enumerate(rows):     # numbers with a thousands separator, else the first text named
             try:
-                _number(t, ".")
-            except ValueError:
-                shown = rows[k][index]
+                out[k] = _number(row[index], decimal)
+            except ValueError as exc:
+                shown = row[index]
                 shown = repr(shown if len(shown) <= 40 else shown[:40] + "...")
-                raise DataFileError(f"column {name!r} is not numeric: line {lines[k]} holds {shown}",
+                hint = str(exc) if str(exc).startswith(" (") else ""
+                raise DataFileError(f"column {name!r} is not numeric: line {lines[k]} holds {shown}{hint}",
                                     source=str(path)) from None
-        raise
+        return out
 
 
 def _label_values(rows: list[list[str]], index: int, decimal: str) -> np.ndarray:

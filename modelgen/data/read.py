@@ -444,7 +444,8 @@ def _first_text(values, path: Path, col: str, row0: int = 0, decimal: str = ".",
         text = values[k].as_py()
         shown = repr(text if len(text) <= 40 else text[:40] + "...")
         hint = (" (the file is read with a decimal comma, as its first data line with a decimal mark; a decimal "
-                "point or a thousands separator is not a number then)" if decimal == "," else otherwise)
+                "point is not a number then, nor a thousands separator but between groups of three digits)"
+                if decimal == "," else otherwise)
         if _CLOCK.match(text):
             hint = (" (a clock time: a time column is read as seconds or as ISO 8601 date and time stamps, "
                     "2024-05-01 10:00:01.5)")
@@ -948,17 +949,26 @@ def _without_empty_rows(batch):
     spreadsheet writes after its data): skipped like blank lines, whose row numbers the
     messages do not count either."""
     import pyarrow as pa
+
+    empty = _empty_rows(batch)
+    return batch if empty is None else batch.filter(pa.array(~empty))
+
+
+def _empty_rows(batch) -> np.ndarray | None:
+    """Boolean (n,) of the batch's rows whose every read field is empty (:func:`_without_empty_rows`);
+    None when there is none."""
+    import pyarrow as pa
     import pyarrow.compute as pc
 
     if not batch.num_rows or not any(c.null_count for c in batch.columns):
-        return batch
+        return None
     empty = None
     for column in batch.columns:
         null = column.is_null()
         if pa.types.is_string(column.type) or pa.types.is_large_string(column.type):
             null = pc.or_(null, pc.fill_null(pc.equal(pc.utf8_trim_whitespace(column), ""), False))
         empty = null if empty is None else pc.and_(empty, null)
-    return batch.filter(pc.invert(empty)) if pc.any(empty).as_py() else batch
+    return empty.to_numpy(zero_copy_only=False) if pc.any(empty).as_py() else None
 
 
 def _metadata_hint(lines: list[str], layout: tuple) -> str:
@@ -1046,6 +1056,66 @@ def _csv_columns(lines: list[str], layout: tuple, mapping: dict[str, str], path:
     return types, readers, stamps
 
 
+def _grouped_numbers(column, decimal: str, col: str, path: Path, row0: int) -> np.ndarray:
+    """A CSV column read as text (float64 (n,)): plain numbers as the float reader reads them,
+    numbers written with a thousands separator (:func:`.grouping.grouped_value`) without it;
+    any other text is one line naming the column and the row (:func:`_first_text`, with the
+    hint of a grouping that cannot be read)."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    from .grouping import grouped_value
+
+    text = pc.utf8_trim_whitespace(column.cast(pa.string()))
+    text = pc.if_else(pc.equal(text, ""), pa.scalar(None, pa.string()), text)
+    plain = pc.match_substring_regex(text, _NUMBER if decimal == "." else _NUMBER_DECIMAL_COMMA).fill_null(True)
+    numbers = text if decimal == "." else pc.replace_substring(text, ",", ".")
+    out = _numeric(pc.cast(pc.if_else(plain, numbers, pa.scalar(None, pa.string())), pa.float64()))
+    for k in np.flatnonzero(~plain.to_numpy(zero_copy_only=False)):
+        value = grouped_value(text[int(k)].as_py(), decimal)
+        if not isinstance(value, float):
+            shown = text[int(k)].as_py()
+            shown = repr(shown if len(shown) <= 40 else shown[:40] + "...")
+            if isinstance(value, str):
+                raise DataFileError(f"column {col!r} is not numeric: row {row0 + int(k) + 1} holds {shown}{value}",
+                                    source=str(path))
+            _first_text(column.cast(pa.string()), path, col, row0, decimal)
+        out[k] = value
+    return out
+
+
+def _csv_rest(path: Path, layout: tuple, mapping: dict[str, str], types: dict, readers: dict,
+              skip: int) -> Iterator[dict]:
+    """The batches of a CSV file after its first ``skip`` rows, its number columns read as text
+    (:func:`_grouped_numbers`): the float reader stopped on a value it does not read (a
+    thousands separator, ``1,234.5``); the rows before were read by it and stay as read."""
+    import pyarrow as pa
+
+    cols = [mapping[n] for n in COLUMNS]
+    text_types = {c: (pa.string() if t == pa.float64() else t) for c, t in types.items()}
+    decimal = layout[1]
+    row0 = 0
+    for batch in _csv_reader(path, layout, cols, text_types):
+        n = batch.num_rows
+        if row0 + n <= skip:
+            row0 += n
+            continue
+        if row0 < skip:
+            batch, row0 = batch.slice(skip - row0), skip
+        first = row0
+        row0 += batch.num_rows
+        out = {}
+        for name in SIGNALS:       # converted before empty rows go: messages count the file's rows
+            column = batch.column(cols.index(mapping[name]))
+            out[name] = (_grouped_numbers(column, decimal, mapping[name], path, first)
+                         if text_types[mapping[name]] != types[mapping[name]] else readers[name](column))
+        out["application"] = batch.column(cols.index(mapping["application"]))
+        empty = _empty_rows(batch)
+        if empty is not None:
+            out = {k: v[~empty] if k != "application" else v.filter(pa.array(~empty)) for k, v in out.items()}
+        yield out
+
+
 def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
     import pyarrow as pa
 
@@ -1064,12 +1134,38 @@ def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
         _check_units(path, header, layout[2], mapping)
     cols = [mapping[n] for n in COLUMNS]
     types, readers, stamps = _csv_columns(lines, layout, mapping, path)
-    n_rows = 0
+    count = {"read": 0, "rows": 0}      # rows the float reader read (empty ones included); data rows
+    grouped = yield from _float_batches(path, lines, layout, mapping, (types, readers, stamps), count)
+    if grouped is not None:
+        # a value the float reader does not read: from its block on the numbers are read as
+        # text, those with a thousands separator without it (any other text is named)
+        try:
+            for out in _csv_rest(path, layout, mapping, types, readers, count["read"]):
+                count["rows"] += len(out["time"])
+                yield out
+        except pa.ArrowInvalid as exc:
+            if "conversion error" in str(exc) or "UTF8" in str(exc):
+                raise _csv_text_error(path, layout, cols, exc) from None
+            hint = _metadata_hint(lines, layout) or _width_hint(path, layout, exc)
+            raise DataFileError(f"not a readable CSV file ({_brief(exc)}){hint}", source=str(path)) from None
+    if count["rows"] == 0:
+        raise DataFileError("no data rows", source=str(path))
+
+
+def _float_batches(path: Path, lines: list[str], layout: tuple, mapping: dict[str, str], columns: tuple,
+                   count: dict):
+    """The batches of a CSV file as the float reader reads them (``columns``: the types,
+    readers and stamp type of :func:`_csv_columns`; ``count`` counts the rows read and the data
+    rows); returns the conversion error where a value is no number it reads (else None)."""
+    import pyarrow as pa
+
+    types, readers, stamps = columns
+    cols = [mapping[n] for n in COLUMNS]
     try:
-        reader = _csv_reader(path, layout, cols, types)
-        for batch in reader:
+        for batch in _csv_reader(path, layout, cols, types):
+            count["read"] += batch.num_rows
             batch = _without_empty_rows(batch)
-            n_rows += batch.num_rows
+            count["rows"] += batch.num_rows
             out = {name: readers[name](batch.column(cols.index(mapping[name]))) for name in SIGNALS}
             out["application"] = batch.column(cols.index(mapping["application"]))
             yield out
@@ -1079,14 +1175,13 @@ def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
                                 f"but a later value is not one, or names a zone where the first does not "
                                 f"({_brief(exc)})", source=str(path)) from None
         if "conversion error" in str(exc):
-            raise _csv_text_error(path, layout, cols, exc) from None
+            return exc
         hint = _metadata_hint(lines, layout) or _width_hint(path, layout, exc)
         raise DataFileError(f"not a readable CSV file ({_brief(exc)}){hint}", source=str(path)) from None
     except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
         hint = _metadata_hint(lines, layout) or _width_hint(path, layout, exc)
         raise DataFileError(f"not a readable CSV file ({_brief(exc)}){hint}", source=str(path)) from None
-    if n_rows == 0:
-        raise DataFileError("no data rows", source=str(path))
+    return None
 
 
 def iter_runs(path: Path, fmt: str, mapping: dict[str, str], owned: bool = True) -> Iterator[tuple[int, dict, int]]:
