@@ -44,9 +44,9 @@ def assert_error(path, capsys, *needles, extra=()):
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
 def test_missing_column(tmp_path, capsys, suffix):
     cols = table()
-    del cols["temperature"]
+    del cols["velocity"]       # (a file without a temperature column is read without it: test_no_temperature_column.py)
     path = write_columns(tmp_path / f"m{suffix}", cols)
-    assert_error(path, capsys, "missing column 'temperature'")
+    assert_error(path, capsys, "missing column 'velocity'")
 
 
 def test_missing_mapped_column(tmp_path, capsys):

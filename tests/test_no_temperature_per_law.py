@@ -55,7 +55,10 @@ def test_coulomb_is_fitted_and_a_temperature_law_fails_naming_it(tmp_path, capsy
     assert oster[1]["status"] != "failed" or "temperature" not in oster[1]["reason"]
 
 
-def test_a_file_without_the_column_is_told_the_way_on(tmp_path, capsys):
-    assert main(["data", "info", str(_write(tmp_path / "r.csv", temperature=False))]) == 2
-    err = capsys.readouterr().err
-    assert "missing column 'temperature'" in err and "optional = true" in err and "\n" not in err.strip()
+def test_a_file_without_the_column_is_read_without_it(tmp_path, capsys):
+    """Refused before ('missing column temperature'); read without it now, every application
+    noted (tests/test_no_temperature_column.py)."""
+    assert main(["data", "info", str(_write(tmp_path / "r.csv", temperature=False)), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["absent_columns"] == ["temperature"] and info["n_ok"] == 2
+    assert all(a["reader_notes"].startswith("no temperature column in the file") for a in info["applications"])

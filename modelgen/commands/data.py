@@ -110,7 +110,9 @@ def _info_lines(summary: dict, per_application: bool, plot_out) -> list[str]:
         f"duration      {_fmt_spread(summary['duration_s'], 's')} per ok application (loaded phase)",
         f"time          {_fmt_range(r['time'], 's')}",
         f"mu            {_fmt_range(r['mu'])}",
-        f"temperature   {_fmt_range(r['temperature'], '°C')}",
+        f"temperature   {_fmt_range(r['temperature'], '°C')}"
+        + (" (no temperature column in the file: analysed without it)"
+           if "temperature" in summary.get("absent_columns", ()) else ""),
         f"normal_force  {_fmt_range(r['normal_force'], 'N')}",
         f"velocity      {_fmt_range(r['velocity'], 'm/s')}",
     ]

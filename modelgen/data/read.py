@@ -34,7 +34,8 @@ import numpy as np
 from ..errors import NOT_TEXT_NAME, DataFileError, UserError
 from .options import ReadOptions
 from .timegrid import FileLines
-from .validate import READER_COLUMNS, Preparation, apply_preparation, prepare_application, too_short
+from .validate import (NO_TEMPERATURE_COLUMN_NOTE, READER_COLUMNS, Preparation, apply_preparation, prepare_application,
+                       too_short)
 
 #: documented columns and their units
 COLUMNS = ("time", "application", "mu", "temperature", "normal_force", "velocity")
@@ -358,16 +359,18 @@ def _other_name_unit(name: str, col: str) -> str | None:
 
 #: the refusal's way on for a file without a temperature column (the laws that do not read it
 #: need none)
-_NO_TEMPERATURE_HINT = ("; a record without a temperature: an empty temperature column (the laws that read it fail "
-                        "on every application, the others are fitted), or a reading profile with the temperature "
-                        "optional = true (docs/data.md)")
+_NO_TEMPERATURE_HINT = ("; a record without a temperature is read without --columns temperature=...: a file without "
+                        "a temperature column is analysed without it (the laws that read it fail on every "
+                        "application, the others are fitted; docs/data.md)")
 
 
-def _missing(mapping: dict[str, str], present: list[str], path: Path) -> None:
+def _missing(mapping: dict[str, str], present: list[str], path: Path, absent=()) -> None:
     _check_unique(present, mapping, path)
     _check_name_units(mapping, path)
     for name in COLUMNS:
         col = mapping[name]
+        if name in absent:
+            continue
         if col not in present:
             mapped = f" (mapped to {name})" if col != name else ""
             shown = ", ".join(present[:12]) + (" ..." if len(present) > 12 else "")
@@ -381,6 +384,46 @@ def _missing(mapping: dict[str, str], present: list[str], path: Path) -> None:
             hint = hint or _whitespace_hint(present) or (_NO_TEMPERATURE_HINT if name == "temperature" else "")
             raise DataFileError(f"missing column {col!r}{mapped}; columns present: {shown}{hint}",
                                 source=str(path))
+
+
+#: signals a plain file may lack: read as absent (all NaN, never missing), the laws that read
+#: them fail naming it
+OPTIONAL_SIGNALS = ("temperature",)
+
+
+def _absent_signals(mapping: dict[str, str], present: list[str], explicit) -> tuple:
+    """The :data:`OPTIONAL_SIGNALS` a plain file does not hold: not a column of its header,
+    not mapped by ``--columns`` (``explicit``: a column named there must be there), and no
+    column that differs from it only in case, spaces or a unit (that one is named instead,
+    :func:`_missing`: a misnamed column must not be read as absent)."""
+    return tuple(name for name in OPTIONAL_SIGNALS
+                 if name not in explicit and mapping[name] not in present
+                 and _near_column(mapping[name], present) is None)
+
+
+def _header_names(path: Path, fmt: str, mapping: dict[str, str]) -> tuple[list[str], dict[str, str]] | None:
+    """The column names of a plain file and the mapping as its header reads it
+    (:func:`_padded_names`); None when the header cannot be read (the scan says why)."""
+    import pyarrow as pa
+
+    try:
+        if fmt == "parquet":
+            import pyarrow.parquet as pq
+
+            return list(pq.read_schema(path).names), mapping
+        head = _csv_head(path)
+        _check_csv_text(path, head)
+        layout = _csv_layout(_head_lines(head))
+        header = _csv_reader(path, layout, None, None).schema.names
+        return header, _padded_names(mapping, header)
+    except (pa.ArrowException, OSError, UnicodeDecodeError, DataFileError):
+        return None
+
+
+def file_absent(path: Path, fmt: str, mapping: dict[str, str], explicit=()) -> tuple:
+    """The signals a plain file does not hold and is read without (:func:`_absent_signals`)."""
+    found = _header_names(path, fmt, mapping)
+    return () if found is None else _absent_signals(found[1], found[0], set(explicit))
 
 
 def _whitespace_hint(present: list[str]) -> str:
@@ -644,11 +687,13 @@ def _text_numbers(column) -> np.ndarray:
     return _numeric(pc.cast(trimmed, pa.float64()))
 
 
-def _check_parquet_types(pf, mapping: dict[str, str], path: Path) -> None:
+def _check_parquet_types(pf, mapping: dict[str, str], path: Path, absent=()) -> None:
     import pyarrow as pa
 
     schema = pf.schema_arrow
     for name in COLUMNS:
+        if name in absent:
+            continue
         col = mapping[name]
         typ = schema.field(col).type
         if pa.types.is_dictionary(typ):
@@ -672,7 +717,7 @@ def _check_parquet_types(pf, mapping: dict[str, str], path: Path) -> None:
         raise DataFileError(f"column {col!r} is not numeric (type {typ})", source=str(path))
 
 
-def _parquet_readers(pf, schema, mapping: dict[str, str], path: Path) -> dict:
+def _parquet_readers(pf, schema, mapping: dict[str, str], path: Path, absent=()) -> dict:
     """signal -> the function that turns one Parquet batch column into float64 (n,):
     numbers as they are, text as numbers (:func:`_text_numbers`), time stamps (or ISO 8601
     text) as seconds since the first, a float32 time checked for its resolution."""
@@ -680,6 +725,8 @@ def _parquet_readers(pf, schema, mapping: dict[str, str], path: Path) -> dict:
 
     readers = {}
     for name in SIGNALS:
+        if name in absent:
+            continue
         typ = schema.field(mapping[name]).type
         if pa.types.is_dictionary(typ):
             typ = typ.value_type
@@ -695,7 +742,18 @@ def _parquet_readers(pf, schema, mapping: dict[str, str], path: Path) -> dict:
     return readers
 
 
-def _parquet_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
+def _signal_arrays(batch, cols: list[str], mapping: dict[str, str], readers: dict, absent=(),
+                   plain=lambda column: column) -> dict:
+    """signal -> float64 (n,) of one batch (``readers``: :func:`_parquet_readers` or
+    :func:`_csv_columns`; ``plain`` applied to each column first), an absent signal all NaN;
+    ``application`` the id column as read."""
+    out = {name: (np.full(batch.num_rows, np.nan) if name in absent else
+                  readers[name](plain(batch.column(cols.index(mapping[name]))))) for name in SIGNALS}
+    out["application"] = plain(batch.column(cols.index(mapping["application"])))
+    return out
+
+
+def _parquet_batches(path: Path, mapping: dict[str, str], absent=()) -> Iterator[dict]:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -704,13 +762,13 @@ def _parquet_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
         schema = pf.schema_arrow
     except (pa.ArrowException, OSError) as exc:
         raise DataFileError(f"not a readable Parquet file ({_brief(exc)})", source=str(path)) from None
-    _missing(mapping, schema.names, path)
+    _missing(mapping, schema.names, path, absent)
     try:
-        _check_parquet_types(pf, mapping, path)
+        _check_parquet_types(pf, mapping, path, absent)
         if pf.metadata.num_rows == 0:
             raise DataFileError("no data rows", source=str(path))
-        cols = [mapping[n] for n in COLUMNS]
-        readers = _parquet_readers(pf, schema, mapping, path)
+        cols = [mapping[n] for n in COLUMNS if n not in absent]
+        readers = _parquet_readers(pf, schema, mapping, path, absent)
         groups = pf.num_row_groups
         pf.close()
         for group in range(groups):
@@ -719,9 +777,7 @@ def _parquet_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
             with pq.ParquetFile(path, memory_map=True) as part:
                 for batch in part.iter_batches(batch_size=BATCH_ROWS, row_groups=[group], columns=cols,
                                                use_threads=False):
-                    out = {name: readers[name](_plain(batch.column(cols.index(mapping[name])))) for name in SIGNALS}
-                    out["application"] = _plain(batch.column(cols.index(mapping["application"])))
-                    yield out
+                    yield _signal_arrays(batch, cols, mapping, readers, absent, _plain)
     except (pa.ArrowException, OSError) as exc:
         raise DataFileError(f"cannot read Parquet data ({_brief(exc)})", source=str(path)) from None
 
@@ -1036,14 +1092,14 @@ def _padded_names(mapping: dict[str, str], header: list[str]) -> dict[str, str]:
     return out
 
 
-def _csv_columns(lines: list[str], layout: tuple, mapping: dict[str, str], path: Path):
+def _csv_columns(lines: list[str], layout: tuple, mapping: dict[str, str], path: Path, absent=()):
     """``(Arrow types, readers, stamp type or None)`` of the columns the study reads from a
     CSV file: numbers, the id as text (read exactly by :func:`_ids`), and the time as
     seconds, ISO 8601 stamps (:class:`_Seconds`) or stamps with a decimal comma
     (:class:`_CommaStamps`)."""
     import pyarrow as pa
 
-    types = {mapping[n]: pa.float64() for n in COLUMNS}
+    types = {mapping[n]: pa.float64() for n in COLUMNS if n not in absent}
     types[mapping["application"]] = pa.string()
     stamps = _stamp_type(lines, layout, mapping["time"])
     readers = {name: _numeric for name in SIGNALS}
@@ -1085,13 +1141,13 @@ def _grouped_numbers(column, decimal: str, col: str, path: Path, row0: int) -> n
 
 
 def _csv_rest(path: Path, layout: tuple, mapping: dict[str, str], types: dict, readers: dict,
-              skip: int) -> Iterator[dict]:
+              skip: int, absent=()) -> Iterator[dict]:
     """The batches of a CSV file after its first ``skip`` rows, its number columns read as text
     (:func:`_grouped_numbers`): the float reader stopped on a value it does not read (a
     thousands separator, ``1,234.5``); the rows before were read by it and stay as read."""
     import pyarrow as pa
 
-    cols = [mapping[n] for n in COLUMNS]
+    cols = [mapping[n] for n in COLUMNS if n not in absent]
     text_types = {c: (pa.string() if t == pa.float64() else t) for c, t in types.items()}
     decimal = layout[1]
     row0 = 0
@@ -1106,6 +1162,9 @@ def _csv_rest(path: Path, layout: tuple, mapping: dict[str, str], types: dict, r
         row0 += batch.num_rows
         out = {}
         for name in SIGNALS:       # converted before empty rows go: messages count the file's rows
+            if name in absent:
+                out[name] = np.full(batch.num_rows, np.nan)
+                continue
             column = batch.column(cols.index(mapping[name]))
             out[name] = (_grouped_numbers(column, decimal, mapping[name], path, first)
                          if text_types[mapping[name]] != types[mapping[name]] else readers[name](column))
@@ -1116,7 +1175,7 @@ def _csv_rest(path: Path, layout: tuple, mapping: dict[str, str], types: dict, r
         yield out
 
 
-def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
+def _csv_batches(path: Path, mapping: dict[str, str], absent=()) -> Iterator[dict]:
     import pyarrow as pa
 
     head = _csv_head(path)
@@ -1129,18 +1188,18 @@ def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
         hint = _metadata_hint(lines, layout) or _width_hint(path, layout, exc)
         raise DataFileError(f"not a readable CSV file ({_brief(exc)}){hint}", source=str(path)) from None
     mapping = _padded_names(mapping, header)
-    _missing(mapping, header, path)
+    _missing(mapping, header, path, absent)
     if layout[2] is not None:
         _check_units(path, header, layout[2], mapping)
-    cols = [mapping[n] for n in COLUMNS]
-    types, readers, stamps = _csv_columns(lines, layout, mapping, path)
+    cols = [mapping[n] for n in COLUMNS if n not in absent]
+    types, readers, stamps = _csv_columns(lines, layout, mapping, path, absent)
     count = {"read": 0, "rows": 0}      # rows the float reader read (empty ones included); data rows
-    grouped = yield from _float_batches(path, lines, layout, mapping, (types, readers, stamps), count)
+    grouped = yield from _float_batches(path, lines, layout, mapping, (types, readers, stamps), count, absent)
     if grouped is not None:
         # a value the float reader does not read: from its block on the numbers are read as
         # text, those with a thousands separator without it (any other text is named)
         try:
-            for out in _csv_rest(path, layout, mapping, types, readers, count["read"]):
+            for out in _csv_rest(path, layout, mapping, types, readers, count["read"], absent):
                 count["rows"] += len(out["time"])
                 yield out
         except pa.ArrowInvalid as exc:
@@ -1153,22 +1212,20 @@ def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
 
 
 def _float_batches(path: Path, lines: list[str], layout: tuple, mapping: dict[str, str], columns: tuple,
-                   count: dict):
+                   count: dict, absent=()):
     """The batches of a CSV file as the float reader reads them (``columns``: the types,
     readers and stamp type of :func:`_csv_columns`; ``count`` counts the rows read and the data
     rows); returns the conversion error where a value is no number it reads (else None)."""
     import pyarrow as pa
 
     types, readers, stamps = columns
-    cols = [mapping[n] for n in COLUMNS]
+    cols = [mapping[n] for n in COLUMNS if n not in absent]
     try:
         for batch in _csv_reader(path, layout, cols, types):
             count["read"] += batch.num_rows
             batch = _without_empty_rows(batch)
             count["rows"] += batch.num_rows
-            out = {name: readers[name](batch.column(cols.index(mapping[name]))) for name in SIGNALS}
-            out["application"] = batch.column(cols.index(mapping["application"]))
-            yield out
+            yield _signal_arrays(batch, cols, mapping, readers, absent)
     except pa.ArrowInvalid as exc:
         if "conversion error" in str(exc) and stamps is not None and "timestamp" in str(exc):
             raise DataFileError(f"column {mapping['time']!r} holds ISO 8601 time stamps (as its first data line), "
@@ -1184,7 +1241,8 @@ def _float_batches(path: Path, lines: list[str], layout: tuple, mapping: dict[st
     return None
 
 
-def iter_runs(path: Path, fmt: str, mapping: dict[str, str], owned: bool = True) -> Iterator[tuple[int, dict, int]]:
+def iter_runs(path: Path, fmt: str, mapping: dict[str, str], owned: bool = True,
+              absent=()) -> Iterator[tuple[int, dict, int]]:
     """Yield (application id, column -> float64 (n,), first row) for each application.
 
     ``owned`` (default): the arrays are this application's own, writable; False: where the
@@ -1193,7 +1251,7 @@ def iter_runs(path: Path, fmt: str, mapping: dict[str, str], owned: bool = True)
     instead of two). Raises DataFileError when the file, its columns or the application ids
     are wrong.
     """
-    batches = _parquet_batches(path, mapping) if fmt == "parquet" else _csv_batches(path, mapping)
+    batches = _parquet_batches(path, mapping, absent) if fmt == "parquet" else _csv_batches(path, mapping, absent)
     pending: list[dict] = []
     current, start, last = None, 1, 0
     seen: set[int] = set()
@@ -1257,27 +1315,32 @@ BULK_ROWS = 8
 BULK_SIZE = 4096
 
 
-def _index(runs, options: ReadOptions) -> list[ApplicationSummary]:
+def _index(runs, options: ReadOptions, absent=()) -> list[ApplicationSummary]:
     """The :class:`ApplicationSummary` of every run ``(id, arrays, first row)``: runs of fewer
     than :data:`BULK_ROWS` rows (too short to be analysed, failed at once) in bulk, so a file of
     200 000 one-row applications is indexed without 200 000 passes of the per-application
-    preparation; the others by :func:`_summarise`."""
+    preparation; the others by :func:`_summarise`. ``absent``: the signals the file does not
+    hold (:func:`file_absent`), noted on every application."""
     out, pending = [], []
     for app_id, arrays, first_row in runs:
         if len(arrays["time"]) < BULK_ROWS and not isinstance(first_row, FileLines):
             pending.append((app_id, arrays, first_row))
             if len(pending) >= BULK_SIZE:
-                out += _bulk_short(pending, options)
+                out += _bulk_short(pending, options, absent)
                 pending = []
             continue
         if pending:
-            out += _bulk_short(pending, options)
+            out += _bulk_short(pending, options, absent)
             pending = []
-        out.append(_summarise(app_id, arrays, first_row, options))
-    return out + (_bulk_short(pending, options) if pending else [])
+        out.append(_summarise(app_id, arrays, first_row, options, absent))
+    out += _bulk_short(pending, options, absent) if pending else []
+    if "temperature" in absent:
+        for summary in out:
+            summary.preparation.notes.append(NO_TEMPERATURE_COLUMN_NOTE)
+    return out
 
 
-def _bulk_short(runs: list, options: ReadOptions) -> list[ApplicationSummary]:
+def _bulk_short(runs: list, options: ReadOptions, absent=()) -> list[ApplicationSummary]:
     """:func:`_summarise` of many runs of fewer than :data:`BULK_ROWS` rows at once, with the
     same numbers: their preparation fails them as too short, their statistics are over their
     values, reduced along the rows of one (applications, rows) array per length (numpy's mean
@@ -1294,20 +1357,21 @@ def _bulk_short(runs: list, options: ReadOptions) -> list[ApplicationSummary]:
         with np.errstate(over="ignore", invalid="ignore"):
             power = np.abs(block["normal_force"] * block["velocity"])
             finite = np.isfinite(power).all(axis=1)
-            for v in block.values():
-                finite &= np.isfinite(v).all(axis=1)
+            for k, v in block.items():
+                if k not in absent:         # an absent signal is all NaN, never missing
+                    finite &= np.isfinite(v).all(axis=1)
             stats = {k: (v.mean(axis=1), v.min(axis=1), v.max(axis=1)) for k, v in block.items()}
             mean_power = power.mean(axis=1)
         for j in np.flatnonzero(finite):
             app_id, arrays, first_row = runs[rows[j]]
-            prep = too_short(int(length), arrays["time"])
+            prep = too_short(int(length), arrays["time"], absent)
             out[rows[j]] = ApplicationSummary(
                 id=app_id, first_row=first_row, n_samples=int(length), rate_hz=prep.rate_hz, status=prep.status,
                 reason=prep.reason, t_start=float(stats["time"][1][j]), t_end=float(stats["time"][2][j]),
                 mean={n: float(stats[n][0][j]) for n in SIGNALS[1:]},
                 min={n: float(stats[n][1][j]) for n in SIGNALS[1:]},
                 max={n: float(stats[n][2][j]) for n in SIGNALS[1:]}, mean_power=float(mean_power[j]), preparation=prep)
-    return [o if o is not None else _summarise(*run, options) for o, run in zip(out, runs)]
+    return [o if o is not None else _summarise(*run, options, absent) for o, run in zip(out, runs)]
 
 
 def _summary(app_id, arrays, first_row, prep, finite, power) -> ApplicationSummary:
@@ -1429,6 +1493,8 @@ class Procedure:
     how each application is prepared (contact phase, missing samples, offsets).
     """
 
+    absent: tuple = ()
+
     def __init__(self, path, columns: dict[str, str] | None = None, options: ReadOptions | None = None):
         self.path = Path(path)
         self.columns = _check_mapping(columns)
@@ -1436,18 +1502,20 @@ class Procedure:
         self.format = _file_format(self.path)
         _check_readable(self.path)
         self._sha256: str | None = None
+        #: signals the file does not hold (a plain file without a temperature column), all NaN
+        self.absent = file_absent(self.path, self.format, self.columns, explicit=columns or {})
         cached = _cached_index(self.path, self.columns, self.options)
         if cached is not None:
             self.index, self._sha256 = cached
             return
-        self.index: list[ApplicationSummary] = _index(self._runs(), self.options)
+        self.index: list[ApplicationSummary] = _index(self._runs(), self.options, self.absent)
         if sum(a.n_samples for a in self.index) >= INDEX_CACHE_MIN_ROWS:
             _store_index(self.path, self.columns, self.options, self.index, self.sha256)
 
     def _runs(self, owned: bool = True) -> Iterator[tuple[int, dict, int]]:
         """(id, column -> float64 (n,), first row) of every application, streamed from the file
         (``owned``: as :func:`iter_runs`)."""
-        return iter_runs(self.path, self.format, self.columns, owned)
+        return iter_runs(self.path, self.format, self.columns, owned, self.absent)
 
     def __repr__(self) -> str:
         return f"Procedure({str(self.path)!r}, {len(self.index)} applications)"
@@ -1551,6 +1619,7 @@ class Procedure:
             "failure_applications": reason_applications((a.reason, a.id) for a in idx if a.status != "ok"),
             "problems": _problems(idx),
             "problem_kinds": problem_kinds(idx),
+            **({"absent_columns": list(self.absent)} if self.absent else {}),
         }
         if per_application:
             out["applications"] = [_application_record(a) for a in idx]

@@ -705,6 +705,11 @@ NO_TEMPERATURE_NOTE = ("no temperature value in the loaded phase (a channel that
                        "without it, a law that reads the temperature fails on this application")
 
 
+#: the reader's note on every application of a plain file without a temperature column
+NO_TEMPERATURE_COLUMN_NOTE = ("no temperature column in the file: analysed without it, a law that reads the "
+                              "temperature fails on every application")
+
+
 def _no_temperature(prep: Preparation, arrays: dict, phase: Phase) -> None:
     """A temperature column without a single finite value in the loaded phase is read as
     absent for this application (:attr:`Preparation.absent`, noted): the temperature is a

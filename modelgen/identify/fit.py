@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..data.validate import READER_COLUMNS
+from ..data.validate import NO_TEMPERATURE_COLUMN_NOTE, READER_COLUMNS
 from ..errors import ApplicationFailure, UserError
 from . import adequacy, admissible, slow_misfit
 from .base import ApplicationFit, Estimator, FitOptions, PreparedLaw, Signals, failed, flag_bounds, prepare
@@ -556,6 +556,10 @@ def _absent_columns(app, law: PreparedLaw) -> str:
     lacking = sorted(needed & absent)
     if not lacking:
         return ""
+    notes = (getattr(app, "decisions", None) or {}).get("reader_notes") or ""
+    if lacking == ["temperature"] and NO_TEMPERATURE_COLUMN_NOTE in notes:
+        return ("the law reads temperature, which the file does not hold: it has no temperature column (map the "
+                "file's temperature column with --columns temperature=NAME, or fit a law that does not read it)")
     return (f"the law reads {', '.join(lacking)}, which the data do not hold for this application "
             f"(no value in its loaded phase, not a column of the file or not mapped by the reading profile)")
 

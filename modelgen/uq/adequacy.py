@@ -26,7 +26,9 @@ loaded: its force plateau is at least ``BRAKING_PLATEAU_SHARE`` of the procedure
 loaded plateau (the 90th percentile over the applications), so a rig's unloaded blocks (a
 cooling or bedding pause logged under its own id, force at the sensor's noise) do not count.
 The verdict stays the law's (applications the reader failed say nothing about the law); the
-sentence says why P(stable) is not determined.
+sentence says why P(stable) is not determined. A law fitted to no application (each failed
+before its fit: a column it reads the file does not hold) gets the verdict ``not fitted``:
+nothing is known of its fit, and nothing speaks against it.
 
 A procedure whose rejected applications are *all* non-identifiable, with no residual reason
 against the law, gets the verdict ``not identified``, not ``not adequate``: the data do not
@@ -214,7 +216,13 @@ def verdict(records, usable: np.ndarray, label: str, dynamic: bool, braking=None
     covers, n_entering, n_brakings, why_not = _coverage(records, entering, label, braking)
     determined = bool(n_fitted) and share >= MIN_USABLE_SHARE and covers
     sentence = _sentence(label, reasons, determined or not covers, n_usable, n_fitted, unidentified, n_tested)
-    return {"verdict": "adequate" if not reasons else "not identified" if unidentified else "not adequate",
+    name = "adequate" if not reasons else "not identified" if unidentified else "not adequate"
+    if not n_fitted and records:
+        # fitted to no application (each failed before: a column the law reads is absent, the
+        # reader's reasons): nothing is known of the law's fit, nothing speaks against it
+        name, reasons = "not fitted", []
+        sentence = f"The {label} law was fitted to no application, so whether it describes these data is not known."
+    return {"verdict": name,
             "reasons": reasons,
             "sentence": " ".join(filter(None, [sentence, why_not])),
             "p_stable_determined": determined, "n_procedure": n_brakings, "n_entering": n_entering,
