@@ -54,3 +54,31 @@ def test_the_fit_console_and_table_say_it(tmp_path, capsys):
 
 def test_plausible_speeds_get_no_note(tmp_path, capsys):
     assert _notes(capsys, _write(tmp_path / "ms.csv", (2.0, 15.0, 55.0))) == ["", "", ""]
+
+
+def test_the_note_names_the_column_as_mapped(tmp_path, capsys):
+    """Read through ``--columns velocity=Speed_kmh`` the note said "the velocity column", a
+    name the file does not have; it names the file's column, in the reading profile's line too."""
+    path = _write(tmp_path / "ak.csv", (100.0,))
+    path.write_text(path.read_text().replace("normal_force,velocity", "normal_force,Speed_kmh", 1))
+    assert main(["data", "info", str(path), "--columns", "velocity=Speed_kmh", "--json"]) == 0
+    (note,) = [a["reader_notes"] for a in json.loads(capsys.readouterr().out)["applications"]]
+    assert note.startswith("sliding speed above 60 m/s"), note
+    assert "the velocity column 'Speed_kmh' read in m/s" in note
+    assert 'velocity = { column = "Speed_kmh", unit = "km/h" }' in note
+    assert "the velocity column read" not in note
+    # the documented name: the note as it was
+    assert _notes(capsys, _write(tmp_path / "plain.csv", (100.0,)))[0].count("the velocity column read in m/s") == 1
+
+
+def test_the_time_and_temperature_notes_name_the_column_as_mapped(tmp_path, capsys):
+    """The other unit notes likewise: a time column in milliseconds, a temperature in kelvin."""
+    t = np.arange(N) * 10.0                               # a 100 Hz logger in ms, read as seconds
+    lines = ["t_ms,application,mu,T_K,normal_force,velocity"]
+    lines += [f"{t[i]:.1f},1,{0.4 + 0.002 * np.sin(7 * i):.6f},{373.15 + 0.01 * i:.3f},150,2" for i in range(N)]
+    path = tmp_path / "rig.csv"
+    path.write_text("\n".join(lines) + "\n")
+    assert main(["data", "info", str(path), "--columns", "time=t_ms,temperature=T_K", "--json"]) == 0
+    (note,) = [a["reader_notes"] for a in json.loads(capsys.readouterr().out)["applications"]]
+    assert "sampling step 10 s (0.1 Hz), the time column 't_ms' read in seconds" in note, note
+    assert "°C at every loaded sample, the temperature column 'T_K' read in °C" in note, note

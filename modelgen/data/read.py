@@ -1293,12 +1293,12 @@ def _concat(parts: list[dict], owned: bool = True) -> dict:
 
 
 def _summarise(app_id: int, arrays: dict, first_row, options: ReadOptions,
-               absent=()) -> ApplicationSummary:
+               absent=(), names: dict | None = None) -> ApplicationSummary:
     """Prepare one application (:mod:`.validate`) and keep its decisions and statistics of
     the analysed samples (missing ones excluded). first_row: the first row's number, or the
     :class:`~.timegrid.FileLines` of its rows (a reading profile)."""
     with np.errstate(over="ignore", invalid="ignore"):   # values near the float range: inf, no warning
-        prep = prepare_application(arrays, first_row, options, absent)
+        prep = prepare_application(arrays, first_row, options, absent, names)
         data = apply_preparation(arrays, prep)
         finite = {k: v[np.isfinite(v)] for k, v in data.items()}
         power = np.abs(data["normal_force"] * data["velocity"])
@@ -1315,12 +1315,13 @@ BULK_ROWS = 8
 BULK_SIZE = 4096
 
 
-def _index(runs, options: ReadOptions, absent=()) -> list[ApplicationSummary]:
+def _index(runs, options: ReadOptions, absent=(), names: dict | None = None) -> list[ApplicationSummary]:
     """The :class:`ApplicationSummary` of every run ``(id, arrays, first row)``: runs of fewer
     than :data:`BULK_ROWS` rows (too short to be analysed, failed at once) in bulk, so a file of
     200 000 one-row applications is indexed without 200 000 passes of the per-application
     preparation; the others by :func:`_summarise`. ``absent``: the signals the file does not
-    hold (:func:`file_absent`), noted on every application."""
+    hold (:func:`file_absent`), noted on every application; ``names``: signal -> the file's column
+    (the notes name it)."""
     out, pending = [], []
     for app_id, arrays, first_row in runs:
         if len(arrays["time"]) < BULK_ROWS and not isinstance(first_row, FileLines):
@@ -1332,7 +1333,7 @@ def _index(runs, options: ReadOptions, absent=()) -> list[ApplicationSummary]:
         if pending:
             out += _bulk_short(pending, options, absent)
             pending = []
-        out.append(_summarise(app_id, arrays, first_row, options, absent))
+        out.append(_summarise(app_id, arrays, first_row, options, absent, names))
     out += _bulk_short(pending, options, absent) if pending else []
     if "temperature" in absent:
         for summary in out:
@@ -1508,7 +1509,7 @@ class Procedure:
         if cached is not None:
             self.index, self._sha256 = cached
             return
-        self.index: list[ApplicationSummary] = _index(self._runs(), self.options, self.absent)
+        self.index: list[ApplicationSummary] = _index(self._runs(), self.options, self.absent, self.columns)
         if sum(a.n_samples for a in self.index) >= INDEX_CACHE_MIN_ROWS:
             _store_index(self.path, self.columns, self.options, self.index, self.sha256)
 

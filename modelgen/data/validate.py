@@ -566,27 +566,35 @@ KELVIN_NOTE_START = "temperature at or above "
 TIME_UNIT_NOTE_STARTS = (SLOW_STEP_NOTE_START, SHORT_PHASE_NOTE_START, FAST_SPEED_NOTE_START, KELVIN_NOTE_START)
 
 
-def _short_phase_note() -> str:
+def column_text(signal: str, names: dict | None) -> str:
+    """``the velocity column`` in a note, naming the file's column where it is mapped to
+    another (``the velocity column 'Speed_kmh'``, ``names``: signal -> the file's column)."""
+    column = (names or {}).get(signal, signal)
+    return f"the {signal} column" if column == signal else f"the {signal} column {column!r}"
+
+
+def _short_phase_note(names: dict | None = None) -> str:
     """The note on an application whose loaded phase lasts less than :data:`SHORT_PHASE_S`
     (the same text for every one, so that the console counts them on one line; the duration
     and rate are in ``data info``): the time column may be in minutes or hours."""
-    return (f"{SHORT_PHASE_NOTE_START}{SHORT_PHASE_S:g} s, the time column read in seconds: a column in minutes, "
+    return (f"{SHORT_PHASE_NOTE_START}{SHORT_PHASE_S:g} s, {column_text('time', names)} read in seconds: a column "
+            "in minutes, "
             "hours or days (a spreadsheet's serial date) is read through a reading profile with the time unit "
             "\"min\", \"h\" or \"d\" (docs/data.md)")
 
 
-def _time_base_notes(prep: Preparation, time: np.ndarray, h: float) -> None:
+def _time_base_notes(prep: Preparation, time: np.ndarray, h: float, names: dict | None = None) -> None:
     """Note an application whose time column may not be in seconds: sampled at a step of
     :data:`SLOW_STEP_S` or more (milliseconds read as seconds), loaded for less than
     :data:`SHORT_PHASE_S` (minutes or hours read as seconds), or sampled at 1/60 or 1/3600
     of a logger's step (:func:`_minutes_step_note`: minutes or hours read as seconds where
     the braking lasts long enough not to look short)."""
     if h >= SLOW_STEP_S:
-        prep.notes.append(_slow_step_note(h))
+        prep.notes.append(_slow_step_note(h, names))
     if float(np.nanmax(time) - np.nanmin(time)) < SHORT_PHASE_S:
-        prep.notes.append(_short_phase_note())
+        prep.notes.append(_short_phase_note(names))
     else:
-        note = _minutes_step_note(h)
+        note = _minutes_step_note(h, names)
         if note:
             prep.notes.append(note)
 
@@ -621,7 +629,7 @@ def logger_step(h: float) -> float | None:
     return float(best) if abs(h / best - 1.0) <= LOGGER_STEP_TOLERANCE else None
 
 
-def _minutes_step_note(h: float) -> str | None:
+def _minutes_step_note(h: float, names: dict | None = None) -> str | None:
     """The note on an application sampled at a step that is no logger's but 1/60 (1/3600) of
     one: a 100 Hz record with its time in minutes reads as 6 kHz (1/6000 s), and a braking of
     60 s or more as 1 s or more — long enough to pass as a braking, while every time constant
@@ -635,22 +643,24 @@ def _minutes_step_note(h: float) -> str | None:
         step = logger_step(factor * h)
         if step is not None and step <= MINUTES_STEP_MAX_S:
             return (f"{SLOW_STEP_NOTE_START}{step / factor:.4g} s ({factor / step:.4g} Hz), 1/{factor:g} of a "
-                    f"logger's step of {step:g} s ({1.0 / step:.4g} Hz), the time column read in seconds: a column "
+                    f"logger's step of {step:g} s ({1.0 / step:.4g} Hz), {column_text('time', names)} read in seconds: "
+                    "a column "
                     f"in {'minutes' if unit == 'min' else 'hours'} is read through a reading profile with the time "
                     f"unit \"{unit}\" (docs/data.md)")
     return None
 
 
-def _slow_step_note(h: float) -> str:
+def _slow_step_note(h: float, names: dict | None = None) -> str:
     """The note on an application sampled at a step of ``h`` >= :data:`SLOW_STEP_S` seconds:
     the step a millisecond column read as seconds gives (1 kHz reads as 1 s, 100 Hz as 10 s),
     and nothing else in the file says so: a law with dynamics fitted on it is fitted 1000
     times too slow (a rate-and-state D_c on its upper bound, `ok`)."""
-    return (f"{SLOW_STEP_NOTE_START}{h:.4g} s ({_rate(h):.3g} Hz), the time column read in seconds: a column in "
+    return (f"{SLOW_STEP_NOTE_START}{h:.4g} s ({_rate(h):.3g} Hz), {column_text('time', names)} read in seconds: "
+            "a column in "
             f"milliseconds is read through a reading profile with the time unit \"ms\" (docs/data.md)")
 
 
-def _velocity_sign(prep: Preparation, arrays: dict) -> None:
+def _velocity_sign(prep: Preparation, arrays: dict, names: dict | None = None) -> None:
     """The ``velocity`` column is the sliding speed: a negative value is the direction of
     sliding (a rig run the other way, a reciprocating stroke), and the analysed phase takes
     its magnitude. Counted (``n_negative_velocity``) and noted. Without it every law that
@@ -668,22 +678,36 @@ def _velocity_sign(prep: Preparation, arrays: dict) -> None:
     speed = np.abs(v[np.isfinite(v)])
     if speed.size and float(np.percentile(speed, 95)) > FAST_SPEED_MS:
         prep.notes.append(f"{FAST_SPEED_NOTE_START}{FAST_SPEED_MS:g} m/s (95th percentile of the loaded phase), "
-                          "beyond any brake or tribometer, the velocity column read in m/s: a column in mm/s, km/h "
+                          f"beyond any brake or tribometer, {column_text('velocity', names)} read in m/s: a column in "
+                          "mm/s, km/h "
                           "or rpm is read through a reading profile with its unit (docs/data.md)")
     elif speed.size and float(np.percentile(speed, 95)) > KMH_SUSPECT_MS:
-        prep.notes.append(KMH_NOTE)
+        prep.notes.append(kmh_note(names))
 
 
 #: the note on an application whose sliding speed reads between :data:`KMH_SUSPECT_MS` and
 #: :data:`FAST_SPEED_MS` (the same text for every one: the console counts them on one line)
-KMH_NOTE = (f"{FAST_SPEED_NOTE_START}{KMH_SUSPECT_MS:g} m/s (95th percentile of the loaded phase), faster than any "
-            "brake disc slides (a 400 km/h train's: about 60 m/s), the velocity column read in m/s: a column in km/h "
-            "(a dynamometer's vehicle speed, 40-200 km/h) is read through a reading profile with "
-            "velocity = { column = ..., unit = \"km/h\" } (a units row or a column name saying km/h, "
-            "--columns velocity=\"v [km/h]\", is refused naming it, never read as m/s; docs/data.md)")
+def kmh_note(names: dict | None = None) -> str:
+    """The note (``names``: signal -> the file's column, which it names where mapped)."""
+    column = (names or {}).get("velocity", "velocity")
+    return (f"{FAST_SPEED_NOTE_START}{KMH_SUSPECT_MS:g} m/s (95th percentile of the loaded phase), faster than any "
+            f"brake disc slides (a 400 km/h train's: about 60 m/s), {column_text('velocity', names)} read in m/s: a "
+            "column in km/h (a dynamometer's vehicle speed, 40-200 km/h) is read through a reading profile with "
+            f"velocity = {{ column = {_toml_string(column) if column != 'velocity' else '...'}, unit = \"km/h\" }} "
+            "(a units row or a column name saying km/h, --columns velocity=\"v [km/h]\", is refused naming it, "
+            "never read as m/s; docs/data.md)")
 
 
-def _kelvin_note(prep: Preparation, arrays: dict) -> None:
+def _toml_string(text: str) -> str:
+    """``text`` as a TOML basic string."""
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+#: the note of a file whose velocity column is named ``velocity``
+KMH_NOTE = kmh_note()
+
+
+def _kelvin_note(prep: Preparation, arrays: dict, names: dict | None = None) -> None:
     """Note an application whose temperature reads :data:`KELVIN_SUSPECT_C` or more at every
     loaded sample: a column in kelvin read as °C (20 °C reads as 293), which no number in a
     plain file tells from a hot disc. Read so, a law with a temperature state (Ostermeyer's
@@ -694,9 +718,9 @@ def _kelvin_note(prep: Preparation, arrays: dict) -> None:
     temp = np.asarray(arrays["temperature"][prep.start:prep.stop], dtype=np.float64)
     temp = temp[np.isfinite(temp)]
     if temp.size and float(np.min(temp)) >= KELVIN_SUSPECT_C:
-        prep.notes.append(f"{KELVIN_NOTE_START}{KELVIN_SUSPECT_C:g} °C at every loaded sample, the temperature "
-                          "column read in °C: a column in kelvin (293 K is 20 °C) is read through a reading profile "
-                          "with the unit \"K\" (docs/data.md)")
+        prep.notes.append(f"{KELVIN_NOTE_START}{KELVIN_SUSPECT_C:g} °C at every loaded sample, "
+                          f"{column_text('temperature', names)} read in °C: a column in kelvin (293 K is 20 °C) is "
+                          "read through a reading profile with the unit \"K\" (docs/data.md)")
 
 
 #: the reader's note on an application whose temperature column holds no value in its loaded
@@ -779,7 +803,7 @@ def _duplicates_note(duplicates: np.ndarray, first_row) -> str:
 
 
 def prepare_application(arrays: dict, first_row, options: ReadOptions | None = None,
-                        absent=()) -> Preparation:
+                        absent=(), names: dict | None = None) -> Preparation:
     """Decide what of one application is analysed.
 
     arrays: column name -> float64 (n,) for the five signals; first_row: 1-based file row
@@ -787,21 +811,23 @@ def prepare_application(arrays: dict, first_row, options: ReadOptions | None = N
     profile reads them: blank lines, repeated headers and a second file inside); absent:
     names of signals the source does not hold (all NaN, not
     checked; without a normal force every row is the loaded phase). Never raises for a
-    problem of the data: a failed :class:`Preparation` carries the reason. Rows that repeat
+    problem of the data: a failed :class:`Preparation` carries the reason. ``names``: signal ->
+    the file's column, named in the notes where mapped to another. Rows that repeat
     the row before them exactly (:func:`duplicate_rows`) are dropped first, counted
     (:attr:`Preparation.duplicates`) and noted.
     """
     n = len(arrays["time"])
     duplicates = duplicate_rows(arrays) if n >= MIN_SAMPLES else NO_ROWS
     if not duplicates.size:
-        return _prepare(arrays, first_row, options, absent)
-    prep = _prepare(_without_duplicates(arrays, duplicates), _kept_rows(first_row, n, duplicates), options, absent)
+        return _prepare(arrays, first_row, options, absent, names)
+    prep = _prepare(_without_duplicates(arrays, duplicates), _kept_rows(first_row, n, duplicates), options, absent,
+                    names)
     prep.n_rows, prep.duplicates = n, duplicates
     prep.notes.insert(0, _duplicates_note(duplicates, first_row))
     return prep
 
 
-def _prepare(arrays: dict, first_row, options: ReadOptions | None, absent) -> Preparation:
+def _prepare(arrays: dict, first_row, options: ReadOptions | None, absent, names: dict | None = None) -> Preparation:
     """:func:`prepare_application` of rows without exact duplicates."""
     opts = options or ReadOptions()
     time, force = arrays["time"], arrays["normal_force"]
@@ -825,7 +851,7 @@ def _prepare(arrays: dict, first_row, options: ReadOptions | None, absent) -> Pr
     if isinstance(frame, list):
         return prep.fail(frame, _rate(sampling_step(time[prep.start:prep.stop])))
     prep.rate_hz = _rate(frame.h)
-    _time_base_notes(prep, time[prep.start:prep.stop], frame.h)
+    _time_base_notes(prep, time[prep.start:prep.stop], frame.h, names)
     prep.grid = (frame.t0, frame.h)
     prep.inserted_at, prep.inserted_count = frame.inserted_at, frame.inserted_count
     prep.n_time_filled = frame.n_filled
@@ -834,8 +860,8 @@ def _prepare(arrays: dict, first_row, options: ReadOptions | None, absent) -> Pr
         prep.resample = (frame.t0, frame.h, frame.n_grid)
         prep.n_resampled = frame.n_interpolated
         prep.notes.append(_resample_note(frame, m))
-    _velocity_sign(prep, arrays)
-    _kelvin_note(prep, arrays)
+    _velocity_sign(prep, arrays, names)
+    _kelvin_note(prep, arrays, names)
     analysed = apply_preparation(arrays, prep)
     rows = _file_rows(prep, first_row, frame, time)
     problems = (_missing_values(prep, analysed, rows, opts) or _zero_coefficient(prep, analysed)
