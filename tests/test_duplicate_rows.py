@@ -73,12 +73,17 @@ def _per_application(capsys, path) -> str:
     return json.dumps(json.loads(capsys.readouterr().out)["applications"])
 
 
-def test_the_analysed_samples_and_the_fits_are_those_of_the_clean_file(files, tmp_path, capsys):
+def test_the_analysed_samples_are_those_of_the_clean_file(files):
     clean, dup = files
     for a, b in zip(open_procedure(clean).applications(), open_procedure(dup).applications()):
         assert a.status == b.status == "ok"
         for name in ("time", "mu", "temperature", "normal_force", "velocity"):
             assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True)
+
+
+@pytest.mark.slow
+def test_the_fits_are_those_of_the_clean_file(files, tmp_path, capsys):
+    clean, dup = files
     rows = {}
     for name, path in (("clean", clean), ("dup", dup)):
         assert main(["fit", "--data", str(path), "--out", str(tmp_path / name), "--jobs", "1", "-q"]) == 0
@@ -128,3 +133,28 @@ def test_a_later_problem_names_the_row_in_the_file(tmp_path, capsys):
     assert app["status"] == "failed" and app["n_duplicates"] == 1
     assert "negative normal force: -5 at row 202 (t=2 s)" in app["reason"], app["reason"]
     assert app["reader_notes"].startswith("1 duplicated row(s) dropped, the first at row 12 ")
+
+
+def test_a_reading_profile_drops_them_before_deriving_the_speed(tmp_path):
+    """A profile that derives the speed from the displacement differentiated on the stamps as
+    they were: a doubled row's repeated stamp made every speed NaN and failed the record ('no
+    velocity value in the loaded phase'). The row is left out of the derivative and dropped:
+    the record reads as without it, bit for bit."""
+    from pathlib import Path
+
+    from modelgen.data import open_profiled
+
+    src = Path(__file__).parent / "data" / "real" / "velocity_steps" / "velstep4_BRAVA_expb819_basalt.txt"
+    lines = src.read_text().splitlines()
+    for folder, doubled in (("clean", ()), ("dup", (1000, 2925))):
+        (tmp_path / folder).mkdir()
+        out = []
+        for k, line in enumerate(lines):
+            out += [line, line] if k in doubled else [line]
+        (tmp_path / folder / src.name).write_text("\n".join(out) + "\n")
+    (a,) = list(open_profiled("velocity_step_rig", [str(tmp_path / "clean")]).applications())
+    (b,) = list(open_profiled("velocity_step_rig", [str(tmp_path / "dup")]).applications())
+    assert a.status == b.status == "ok", b.reason
+    assert b.decisions["reader_notes"].startswith("2 duplicated row(s) dropped, the first at row 1002 ")
+    for name in ("time", "mu", "velocity"):
+        assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True), name

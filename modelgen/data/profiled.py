@@ -255,7 +255,7 @@ class ProfiledProcedure(Procedure):
                 absent.append("velocity")
                 out["velocity"] = np.full(n, np.nan)
             else:
-                out["velocity"] = _derived_speed(out["time"], out["displacement"], velocity.alpha)
+                out["velocity"] = _speed_of_rows(out, velocity.alpha)
         arrays = {k: (out[k] if k in out else np.full(n, np.nan)) for k in SIGNALS}
         return arrays, tuple(dict.fromkeys(a for a in absent if a in SIGNALS))
 
@@ -288,6 +288,25 @@ class ProfiledProcedure(Procedure):
                          "metadata": self.file_metadata.get(f.name, {})} for f in self.files]
         out["n_files"] = len(self.files)
         return out
+
+
+def _speed_of_rows(signals: dict, alpha: float) -> np.ndarray:
+    """:func:`_derived_speed` of one application's rows (``signals``: time, displacement and
+    the other columns read), a row the logger wrote twice (the same stamp and values,
+    :func:`~.validate.duplicate_rows`) left out of the derivative and given the speed of the
+    row it repeats, so that the reader drops it as a duplicate: its repeated stamp made every
+    speed NaN ('no velocity value in the loaded phase')."""
+    from .validate import duplicate_rows
+
+    time = signals["time"]
+    repeated = duplicate_rows(signals, [k for k in signals if k != "time"])
+    if not repeated.size:
+        return _derived_speed(time, signals["displacement"], alpha)
+    keep = np.ones(time.size, dtype=bool)
+    keep[repeated] = False
+    speed = np.full(time.size, np.nan)
+    speed[keep] = _derived_speed(time[keep], signals["displacement"][keep], alpha)
+    return speed[np.maximum.accumulate(np.where(keep, np.arange(time.size), 0))]
 
 
 def _derived_speed(time: np.ndarray, displacement: np.ndarray, alpha: float) -> np.ndarray:

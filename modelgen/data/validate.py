@@ -753,13 +753,15 @@ def too_short(n: int, time: np.ndarray, absent=()) -> Preparation:
         [f"too short: {n} sample(s), need at least {MIN_SAMPLES}"], _rate(sampling_step(time)))
 
 
-def duplicate_rows(arrays: dict) -> np.ndarray:
+def duplicate_rows(arrays: dict, values=VALUES) -> np.ndarray:
     """Positions (int64) of the rows that repeat the row before them exactly: the same finite
     time stamp and the same value in every other signal read (bit for bit; a missing value
     equals a missing value), as a logger that writes a row twice leaves it. A row with the
     same stamp and another value is no duplicate (the time check refuses it, naming it), and
     neither is an exact copy among rows that share a stamp with such a row (a time column
-    rounded coarser than the sampling, where equal rows are distinct samples)."""
+    rounded coarser than the sampling, where equal rows are distinct samples). ``values``: the
+    signals compared besides the time (a reading profile's displacement, before the speed is
+    derived from it)."""
     time = np.asarray(arrays["time"], dtype=np.float64)
     if time.size < 2:
         return NO_ROWS
@@ -767,7 +769,7 @@ def duplicate_rows(arrays: dict) -> np.ndarray:
     if not same.any():
         return NO_ROWS
     copy = same.copy()
-    for name in VALUES:
+    for name in values:
         v = np.asarray(arrays[name], dtype=np.float64)
         copy &= (v[1:] == v[:-1]) | (np.isnan(v[1:]) & np.isnan(v[:-1]))
     other = same & ~copy
