@@ -280,13 +280,25 @@ def _decimal_comma(path: Path, edit) -> Path:
 
 
 DECIMAL = {
-    "thousands separator in row 411": (lambda i, f: f[:4] + ["1.234,5"] + f[5:] if i == 410 else f,
-                                       "column 'normal_force' is not numeric: row 411 holds '1.234,5'"),
     "decimal points in rows 301-320": (lambda i, f: [f[0].replace(",", ".")] + f[1:] if 300 <= i < 320 else f,
                                        "column 'time' is not numeric: row 301 holds '3.00'"),
-    "thousands separator in row 1": (lambda i, f: f[:4] + ["1.000,0"] + f[5:] if i == 0 else f,
-                                     "column 'normal_force' is not numeric: row 1 holds '1.000,0'"),
+    # a thousands separator between groups of three is read now (tests/test_thousands_separators.py);
+    # one that is not such a grouping is still named
+    "bad thousands grouping in row 411": (lambda i, f: f[:4] + ["1.23,5"] + f[5:] if i == 410 else f,
+                                          "column 'normal_force' is not numeric: row 411 holds '1.23,5'"),
 }
+
+
+@pytest.mark.parametrize("row, text, value", [(410, "1.234,5", 1234.5), (0, "1.000,0", 1000.0)])
+def test_decimal_comma_files_read_a_thousands_separator(capsys, tmp_path, row, text, value):
+    """These two were refused ('row 411 holds 1.234,5'), the decimal comma file's thousands
+    separator: read now as the number it groups."""
+    import json
+
+    path = _decimal_comma(tmp_path / "p.csv", lambda i, f: f[:4] + [text] + f[5:] if i == row else f)
+    assert main(["data", "info", str(path), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["n_ok"] == 2 and max(summary["ranges"]["normal_force"]) == value
 
 
 @pytest.mark.parametrize("case", DECIMAL)

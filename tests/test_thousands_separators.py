@@ -102,18 +102,20 @@ def test_an_ambiguous_grouping_is_refused_naming_the_row(tmp_path):
     assert "normal_force" in text and "row 301 holds '1,234'" in text and "cannot be told apart" in text, text
     assert str(path) in text and "\n" not in text
     # groups of other than three digits are no thousands grouping
-    fields[4] = '"1,23.5"'
+    fields[4] = "1'23.5"
     lines[301] = ",".join(fields)
     path.write_text("\n".join(lines) + "\n")
-    with pytest.raises(DataFileError, match=r"row 301 holds '1,23.5' \(a thousands separator groups three"):
+    with pytest.raises(DataFileError, match=r"row 301 holds \"1'23.5\" \(a thousands separator groups three"):
         open_procedure(path)
 
 
 @pytest.mark.parametrize("text, decimal, value", [
     ("1,234.5", ".", 1234.5), ("-12,345,678.25", ".", -12345678.25), ("1,234,567", ".", 1234567.0),
     ("1.234,5", ",", 1234.5), ("1.234.567", ",", 1234567.0), ("1 234", ".", 1234.0), ("1'234,5", ",", 1234.5),
-    ("1,234", ".", str), ("1.234", ",", str), ("0,410", ".", str), ("1,2345.5", ".", str), ("1,234 567.5", ".", str),
-    ("12,34.5", ".", str), ("1.234,5", ".", str), ("1,234.5", ",", str), ("abc", ".", None), ("0.4o", ".", None),
+    ("1,234", ".", str), ("1.234", ",", str), ("0,410", ".", None), ("1,2345.5", ".", None),
+    ("1,234 567.5", ".", str),
+    ("12,34.5", ".", None), ("1,2,3", ".", str), ("1'23.5", ".", str), ("1.234,5", ".", None), ("1,234.5", ",", None),
+    ("3.00", ",", None), ("abc", ".", None), ("0.4o", ".", None),
 ])
 def test_grouping_rules(text, decimal, value):
     got = grouped_value(text, decimal)

@@ -40,10 +40,12 @@ def grouped_value(text: str, decimal: str) -> float | str | None:
     field = text.strip().strip('"').strip()
     found = _GROUPED[decimal].match(field)
     if found is None:
-        if _HOLDS_SEPARATOR[decimal].match(field):
+        held = _HOLDS_SEPARATOR[decimal].match(field)
+        other = "," if decimal == "." else "."
+        if held and (any(c in field for c in NEUTRAL_SEPARATORS) or field.count(other) > 1):
             return (" (a thousands separator groups three digits after a first group of one to three: this "
                     "grouping is not one; write the number without it)")
-        return None
+        return None       # one other decimal mark (3.00 in a file with a decimal comma): the reader's own hint
     sep = found.group("s")
     if sep in ".," and field.count(sep) == 1 and found.group("f") is None:
         other = "comma" if sep == "," else "point"
