@@ -34,7 +34,8 @@ import numpy as np
 from ..errors import NOT_TEXT_NAME, DataFileError, UserError
 from .options import ReadOptions
 from .timegrid import FileLines
-from .validate import READER_COLUMNS, Preparation, apply_preparation, prepare_application, too_short
+from .validate import (NO_TEMPERATURE_COLUMN_NOTE, READER_COLUMNS, Preparation, apply_preparation, prepare_application,
+                       too_short)
 
 #: documented columns and their units
 COLUMNS = ("time", "application", "mu", "temperature", "normal_force", "velocity")
@@ -358,16 +359,18 @@ def _other_name_unit(name: str, col: str) -> str | None:
 
 #: the refusal's way on for a file without a temperature column (the laws that do not read it
 #: need none)
-_NO_TEMPERATURE_HINT = ("; a record without a temperature: an empty temperature column (the laws that read it fail "
-                        "on every application, the others are fitted), or a reading profile with the temperature "
-                        "optional = true (docs/data.md)")
+_NO_TEMPERATURE_HINT = ("; a record without a temperature is read without --columns temperature=...: a file without "
+                        "a temperature column is analysed without it (the laws that read it fail on every "
+                        "application, the others are fitted; docs/data.md)")
 
 
-def _missing(mapping: dict[str, str], present: list[str], path: Path) -> None:
+def _missing(mapping: dict[str, str], present: list[str], path: Path, absent=()) -> None:
     _check_unique(present, mapping, path)
     _check_name_units(mapping, path)
     for name in COLUMNS:
         col = mapping[name]
+        if name in absent:
+            continue
         if col not in present:
             mapped = f" (mapped to {name})" if col != name else ""
             shown = ", ".join(present[:12]) + (" ..." if len(present) > 12 else "")
@@ -381,6 +384,46 @@ def _missing(mapping: dict[str, str], present: list[str], path: Path) -> None:
             hint = hint or _whitespace_hint(present) or (_NO_TEMPERATURE_HINT if name == "temperature" else "")
             raise DataFileError(f"missing column {col!r}{mapped}; columns present: {shown}{hint}",
                                 source=str(path))
+
+
+#: signals a plain file may lack: read as absent (all NaN, never missing), the laws that read
+#: them fail naming it
+OPTIONAL_SIGNALS = ("temperature",)
+
+
+def _absent_signals(mapping: dict[str, str], present: list[str], explicit) -> tuple:
+    """The :data:`OPTIONAL_SIGNALS` a plain file does not hold: not a column of its header,
+    not mapped by ``--columns`` (``explicit``: a column named there must be there), and no
+    column that differs from it only in case, spaces or a unit (that one is named instead,
+    :func:`_missing`: a misnamed column must not be read as absent)."""
+    return tuple(name for name in OPTIONAL_SIGNALS
+                 if name not in explicit and mapping[name] not in present
+                 and _near_column(mapping[name], present) is None)
+
+
+def _header_names(path: Path, fmt: str, mapping: dict[str, str]) -> tuple[list[str], dict[str, str]] | None:
+    """The column names of a plain file and the mapping as its header reads it
+    (:func:`_padded_names`); None when the header cannot be read (the scan says why)."""
+    import pyarrow as pa
+
+    try:
+        if fmt == "parquet":
+            import pyarrow.parquet as pq
+
+            return list(pq.read_schema(path).names), mapping
+        head = _csv_head(path)
+        _check_csv_text(path, head)
+        layout = _csv_layout(_head_lines(head))
+        header = _csv_reader(path, layout, None, None).schema.names
+        return header, _padded_names(mapping, header)
+    except (pa.ArrowException, OSError, UnicodeDecodeError, DataFileError):
+        return None
+
+
+def file_absent(path: Path, fmt: str, mapping: dict[str, str], explicit=()) -> tuple:
+    """The signals a plain file does not hold and is read without (:func:`_absent_signals`)."""
+    found = _header_names(path, fmt, mapping)
+    return () if found is None else _absent_signals(found[1], found[0], set(explicit))
 
 
 def _whitespace_hint(present: list[str]) -> str:
@@ -444,7 +487,8 @@ def _first_text(values, path: Path, col: str, row0: int = 0, decimal: str = ".",
         text = values[k].as_py()
         shown = repr(text if len(text) <= 40 else text[:40] + "...")
         hint = (" (the file is read with a decimal comma, as its first data line with a decimal mark; a decimal "
-                "point or a thousands separator is not a number then)" if decimal == "," else otherwise)
+                "point is not a number then, nor a thousands separator but between groups of three digits)"
+                if decimal == "," else otherwise)
         if _CLOCK.match(text):
             hint = (" (a clock time: a time column is read as seconds or as ISO 8601 date and time stamps, "
                     "2024-05-01 10:00:01.5)")
@@ -643,11 +687,13 @@ def _text_numbers(column) -> np.ndarray:
     return _numeric(pc.cast(trimmed, pa.float64()))
 
 
-def _check_parquet_types(pf, mapping: dict[str, str], path: Path) -> None:
+def _check_parquet_types(pf, mapping: dict[str, str], path: Path, absent=()) -> None:
     import pyarrow as pa
 
     schema = pf.schema_arrow
     for name in COLUMNS:
+        if name in absent:
+            continue
         col = mapping[name]
         typ = schema.field(col).type
         if pa.types.is_dictionary(typ):
@@ -671,7 +717,7 @@ def _check_parquet_types(pf, mapping: dict[str, str], path: Path) -> None:
         raise DataFileError(f"column {col!r} is not numeric (type {typ})", source=str(path))
 
 
-def _parquet_readers(pf, schema, mapping: dict[str, str], path: Path) -> dict:
+def _parquet_readers(pf, schema, mapping: dict[str, str], path: Path, absent=()) -> dict:
     """signal -> the function that turns one Parquet batch column into float64 (n,):
     numbers as they are, text as numbers (:func:`_text_numbers`), time stamps (or ISO 8601
     text) as seconds since the first, a float32 time checked for its resolution."""
@@ -679,6 +725,8 @@ def _parquet_readers(pf, schema, mapping: dict[str, str], path: Path) -> dict:
 
     readers = {}
     for name in SIGNALS:
+        if name in absent:
+            continue
         typ = schema.field(mapping[name]).type
         if pa.types.is_dictionary(typ):
             typ = typ.value_type
@@ -694,7 +742,18 @@ def _parquet_readers(pf, schema, mapping: dict[str, str], path: Path) -> dict:
     return readers
 
 
-def _parquet_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
+def _signal_arrays(batch, cols: list[str], mapping: dict[str, str], readers: dict, absent=(),
+                   plain=lambda column: column) -> dict:
+    """signal -> float64 (n,) of one batch (``readers``: :func:`_parquet_readers` or
+    :func:`_csv_columns`; ``plain`` applied to each column first), an absent signal all NaN;
+    ``application`` the id column as read."""
+    out = {name: (np.full(batch.num_rows, np.nan) if name in absent else
+                  readers[name](plain(batch.column(cols.index(mapping[name]))))) for name in SIGNALS}
+    out["application"] = plain(batch.column(cols.index(mapping["application"])))
+    return out
+
+
+def _parquet_batches(path: Path, mapping: dict[str, str], absent=()) -> Iterator[dict]:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -703,13 +762,13 @@ def _parquet_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
         schema = pf.schema_arrow
     except (pa.ArrowException, OSError) as exc:
         raise DataFileError(f"not a readable Parquet file ({_brief(exc)})", source=str(path)) from None
-    _missing(mapping, schema.names, path)
+    _missing(mapping, schema.names, path, absent)
     try:
-        _check_parquet_types(pf, mapping, path)
+        _check_parquet_types(pf, mapping, path, absent)
         if pf.metadata.num_rows == 0:
             raise DataFileError("no data rows", source=str(path))
-        cols = [mapping[n] for n in COLUMNS]
-        readers = _parquet_readers(pf, schema, mapping, path)
+        cols = [mapping[n] for n in COLUMNS if n not in absent]
+        readers = _parquet_readers(pf, schema, mapping, path, absent)
         groups = pf.num_row_groups
         pf.close()
         for group in range(groups):
@@ -718,9 +777,7 @@ def _parquet_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
             with pq.ParquetFile(path, memory_map=True) as part:
                 for batch in part.iter_batches(batch_size=BATCH_ROWS, row_groups=[group], columns=cols,
                                                use_threads=False):
-                    out = {name: readers[name](_plain(batch.column(cols.index(mapping[name])))) for name in SIGNALS}
-                    out["application"] = _plain(batch.column(cols.index(mapping["application"])))
-                    yield out
+                    yield _signal_arrays(batch, cols, mapping, readers, absent, _plain)
     except (pa.ArrowException, OSError) as exc:
         raise DataFileError(f"cannot read Parquet data ({_brief(exc)})", source=str(path)) from None
 
@@ -948,17 +1005,26 @@ def _without_empty_rows(batch):
     spreadsheet writes after its data): skipped like blank lines, whose row numbers the
     messages do not count either."""
     import pyarrow as pa
+
+    empty = _empty_rows(batch)
+    return batch if empty is None else batch.filter(pa.array(~empty))
+
+
+def _empty_rows(batch) -> np.ndarray | None:
+    """Boolean (n,) of the batch's rows whose every read field is empty (:func:`_without_empty_rows`);
+    None when there is none."""
+    import pyarrow as pa
     import pyarrow.compute as pc
 
     if not batch.num_rows or not any(c.null_count for c in batch.columns):
-        return batch
+        return None
     empty = None
     for column in batch.columns:
         null = column.is_null()
         if pa.types.is_string(column.type) or pa.types.is_large_string(column.type):
             null = pc.or_(null, pc.fill_null(pc.equal(pc.utf8_trim_whitespace(column), ""), False))
         empty = null if empty is None else pc.and_(empty, null)
-    return batch.filter(pc.invert(empty)) if pc.any(empty).as_py() else batch
+    return empty.to_numpy(zero_copy_only=False) if pc.any(empty).as_py() else None
 
 
 def _metadata_hint(lines: list[str], layout: tuple) -> str:
@@ -1026,14 +1092,14 @@ def _padded_names(mapping: dict[str, str], header: list[str]) -> dict[str, str]:
     return out
 
 
-def _csv_columns(lines: list[str], layout: tuple, mapping: dict[str, str], path: Path):
+def _csv_columns(lines: list[str], layout: tuple, mapping: dict[str, str], path: Path, absent=()):
     """``(Arrow types, readers, stamp type or None)`` of the columns the study reads from a
     CSV file: numbers, the id as text (read exactly by :func:`_ids`), and the time as
     seconds, ISO 8601 stamps (:class:`_Seconds`) or stamps with a decimal comma
     (:class:`_CommaStamps`)."""
     import pyarrow as pa
 
-    types = {mapping[n]: pa.float64() for n in COLUMNS}
+    types = {mapping[n]: pa.float64() for n in COLUMNS if n not in absent}
     types[mapping["application"]] = pa.string()
     stamps = _stamp_type(lines, layout, mapping["time"])
     readers = {name: _numeric for name in SIGNALS}
@@ -1046,7 +1112,70 @@ def _csv_columns(lines: list[str], layout: tuple, mapping: dict[str, str], path:
     return types, readers, stamps
 
 
-def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
+def _grouped_numbers(column, decimal: str, col: str, path: Path, row0: int) -> np.ndarray:
+    """A CSV column read as text (float64 (n,)): plain numbers as the float reader reads them,
+    numbers written with a thousands separator (:func:`.grouping.grouped_value`) without it;
+    any other text is one line naming the column and the row (:func:`_first_text`, with the
+    hint of a grouping that cannot be read)."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    from .grouping import grouped_value
+
+    text = pc.utf8_trim_whitespace(column.cast(pa.string()))
+    text = pc.if_else(pc.equal(text, ""), pa.scalar(None, pa.string()), text)
+    plain = pc.match_substring_regex(text, _NUMBER if decimal == "." else _NUMBER_DECIMAL_COMMA).fill_null(True)
+    numbers = text if decimal == "." else pc.replace_substring(text, ",", ".")
+    out = _numeric(pc.cast(pc.if_else(plain, numbers, pa.scalar(None, pa.string())), pa.float64()))
+    for k in np.flatnonzero(~plain.to_numpy(zero_copy_only=False)):
+        value = grouped_value(text[int(k)].as_py(), decimal)
+        if not isinstance(value, float):
+            shown = text[int(k)].as_py()
+            shown = repr(shown if len(shown) <= 40 else shown[:40] + "...")
+            if isinstance(value, str):
+                raise DataFileError(f"column {col!r} is not numeric: row {row0 + int(k) + 1} holds {shown}{value}",
+                                    source=str(path))
+            _first_text(column.cast(pa.string()), path, col, row0, decimal)
+        out[k] = value
+    return out
+
+
+def _csv_rest(path: Path, layout: tuple, mapping: dict[str, str], types: dict, readers: dict,
+              skip: int, absent=()) -> Iterator[dict]:
+    """The batches of a CSV file after its first ``skip`` rows, its number columns read as text
+    (:func:`_grouped_numbers`): the float reader stopped on a value it does not read (a
+    thousands separator, ``1,234.5``); the rows before were read by it and stay as read."""
+    import pyarrow as pa
+
+    cols = [mapping[n] for n in COLUMNS if n not in absent]
+    text_types = {c: (pa.string() if t == pa.float64() else t) for c, t in types.items()}
+    decimal = layout[1]
+    row0 = 0
+    for batch in _csv_reader(path, layout, cols, text_types):
+        n = batch.num_rows
+        if row0 + n <= skip:
+            row0 += n
+            continue
+        if row0 < skip:
+            batch, row0 = batch.slice(skip - row0), skip
+        first = row0
+        row0 += batch.num_rows
+        out = {}
+        for name in SIGNALS:       # converted before empty rows go: messages count the file's rows
+            if name in absent:
+                out[name] = np.full(batch.num_rows, np.nan)
+                continue
+            column = batch.column(cols.index(mapping[name]))
+            out[name] = (_grouped_numbers(column, decimal, mapping[name], path, first)
+                         if text_types[mapping[name]] != types[mapping[name]] else readers[name](column))
+        out["application"] = batch.column(cols.index(mapping["application"]))
+        empty = _empty_rows(batch)
+        if empty is not None:
+            out = {k: v[~empty] if k != "application" else v.filter(pa.array(~empty)) for k, v in out.items()}
+        yield out
+
+
+def _csv_batches(path: Path, mapping: dict[str, str], absent=()) -> Iterator[dict]:
     import pyarrow as pa
 
     head = _csv_head(path)
@@ -1059,37 +1188,61 @@ def _csv_batches(path: Path, mapping: dict[str, str]) -> Iterator[dict]:
         hint = _metadata_hint(lines, layout) or _width_hint(path, layout, exc)
         raise DataFileError(f"not a readable CSV file ({_brief(exc)}){hint}", source=str(path)) from None
     mapping = _padded_names(mapping, header)
-    _missing(mapping, header, path)
+    _missing(mapping, header, path, absent)
     if layout[2] is not None:
         _check_units(path, header, layout[2], mapping)
-    cols = [mapping[n] for n in COLUMNS]
-    types, readers, stamps = _csv_columns(lines, layout, mapping, path)
-    n_rows = 0
+    cols = [mapping[n] for n in COLUMNS if n not in absent]
+    types, readers, stamps = _csv_columns(lines, layout, mapping, path, absent)
+    count = {"read": 0, "rows": 0}      # rows the float reader read (empty ones included); data rows
+    grouped = yield from _float_batches(path, lines, layout, mapping, (types, readers, stamps), count, absent)
+    if grouped is not None:
+        # a value the float reader does not read: from its block on the numbers are read as
+        # text, those with a thousands separator without it (any other text is named)
+        try:
+            for out in _csv_rest(path, layout, mapping, types, readers, count["read"], absent):
+                count["rows"] += len(out["time"])
+                yield out
+        except pa.ArrowInvalid as exc:
+            if "conversion error" in str(exc) or "UTF8" in str(exc):
+                raise _csv_text_error(path, layout, cols, exc) from None
+            hint = _metadata_hint(lines, layout) or _width_hint(path, layout, exc)
+            raise DataFileError(f"not a readable CSV file ({_brief(exc)}){hint}", source=str(path)) from None
+    if count["rows"] == 0:
+        raise DataFileError("no data rows", source=str(path))
+
+
+def _float_batches(path: Path, lines: list[str], layout: tuple, mapping: dict[str, str], columns: tuple,
+                   count: dict, absent=()):
+    """The batches of a CSV file as the float reader reads them (``columns``: the types,
+    readers and stamp type of :func:`_csv_columns`; ``count`` counts the rows read and the data
+    rows); returns the conversion error where a value is no number it reads (else None)."""
+    import pyarrow as pa
+
+    types, readers, stamps = columns
+    cols = [mapping[n] for n in COLUMNS if n not in absent]
     try:
-        reader = _csv_reader(path, layout, cols, types)
-        for batch in reader:
+        for batch in _csv_reader(path, layout, cols, types):
+            count["read"] += batch.num_rows
             batch = _without_empty_rows(batch)
-            n_rows += batch.num_rows
-            out = {name: readers[name](batch.column(cols.index(mapping[name]))) for name in SIGNALS}
-            out["application"] = batch.column(cols.index(mapping["application"]))
-            yield out
+            count["rows"] += batch.num_rows
+            yield _signal_arrays(batch, cols, mapping, readers, absent)
     except pa.ArrowInvalid as exc:
         if "conversion error" in str(exc) and stamps is not None and "timestamp" in str(exc):
             raise DataFileError(f"column {mapping['time']!r} holds ISO 8601 time stamps (as its first data line), "
                                 f"but a later value is not one, or names a zone where the first does not "
                                 f"({_brief(exc)})", source=str(path)) from None
         if "conversion error" in str(exc):
-            raise _csv_text_error(path, layout, cols, exc) from None
+            return exc
         hint = _metadata_hint(lines, layout) or _width_hint(path, layout, exc)
         raise DataFileError(f"not a readable CSV file ({_brief(exc)}){hint}", source=str(path)) from None
     except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
         hint = _metadata_hint(lines, layout) or _width_hint(path, layout, exc)
         raise DataFileError(f"not a readable CSV file ({_brief(exc)}){hint}", source=str(path)) from None
-    if n_rows == 0:
-        raise DataFileError("no data rows", source=str(path))
+    return None
 
 
-def iter_runs(path: Path, fmt: str, mapping: dict[str, str], owned: bool = True) -> Iterator[tuple[int, dict, int]]:
+def iter_runs(path: Path, fmt: str, mapping: dict[str, str], owned: bool = True,
+              absent=()) -> Iterator[tuple[int, dict, int]]:
     """Yield (application id, column -> float64 (n,), first row) for each application.
 
     ``owned`` (default): the arrays are this application's own, writable; False: where the
@@ -1098,7 +1251,7 @@ def iter_runs(path: Path, fmt: str, mapping: dict[str, str], owned: bool = True)
     instead of two). Raises DataFileError when the file, its columns or the application ids
     are wrong.
     """
-    batches = _parquet_batches(path, mapping) if fmt == "parquet" else _csv_batches(path, mapping)
+    batches = _parquet_batches(path, mapping, absent) if fmt == "parquet" else _csv_batches(path, mapping, absent)
     pending: list[dict] = []
     current, start, last = None, 1, 0
     seen: set[int] = set()
@@ -1140,12 +1293,12 @@ def _concat(parts: list[dict], owned: bool = True) -> dict:
 
 
 def _summarise(app_id: int, arrays: dict, first_row, options: ReadOptions,
-               absent=()) -> ApplicationSummary:
+               absent=(), names: dict | None = None) -> ApplicationSummary:
     """Prepare one application (:mod:`.validate`) and keep its decisions and statistics of
     the analysed samples (missing ones excluded). first_row: the first row's number, or the
     :class:`~.timegrid.FileLines` of its rows (a reading profile)."""
     with np.errstate(over="ignore", invalid="ignore"):   # values near the float range: inf, no warning
-        prep = prepare_application(arrays, first_row, options, absent)
+        prep = prepare_application(arrays, first_row, options, absent, names)
         data = apply_preparation(arrays, prep)
         finite = {k: v[np.isfinite(v)] for k, v in data.items()}
         power = np.abs(data["normal_force"] * data["velocity"])
@@ -1162,27 +1315,33 @@ BULK_ROWS = 8
 BULK_SIZE = 4096
 
 
-def _index(runs, options: ReadOptions) -> list[ApplicationSummary]:
+def _index(runs, options: ReadOptions, absent=(), names: dict | None = None) -> list[ApplicationSummary]:
     """The :class:`ApplicationSummary` of every run ``(id, arrays, first row)``: runs of fewer
     than :data:`BULK_ROWS` rows (too short to be analysed, failed at once) in bulk, so a file of
     200 000 one-row applications is indexed without 200 000 passes of the per-application
-    preparation; the others by :func:`_summarise`."""
+    preparation; the others by :func:`_summarise`. ``absent``: the signals the file does not
+    hold (:func:`file_absent`), noted on every application; ``names``: signal -> the file's column
+    (the notes name it)."""
     out, pending = [], []
     for app_id, arrays, first_row in runs:
         if len(arrays["time"]) < BULK_ROWS and not isinstance(first_row, FileLines):
             pending.append((app_id, arrays, first_row))
             if len(pending) >= BULK_SIZE:
-                out += _bulk_short(pending, options)
+                out += _bulk_short(pending, options, absent)
                 pending = []
             continue
         if pending:
-            out += _bulk_short(pending, options)
+            out += _bulk_short(pending, options, absent)
             pending = []
-        out.append(_summarise(app_id, arrays, first_row, options))
-    return out + (_bulk_short(pending, options) if pending else [])
+        out.append(_summarise(app_id, arrays, first_row, options, absent, names))
+    out += _bulk_short(pending, options, absent) if pending else []
+    if "temperature" in absent:
+        for summary in out:
+            summary.preparation.notes.append(NO_TEMPERATURE_COLUMN_NOTE)
+    return out
 
 
-def _bulk_short(runs: list, options: ReadOptions) -> list[ApplicationSummary]:
+def _bulk_short(runs: list, options: ReadOptions, absent=()) -> list[ApplicationSummary]:
     """:func:`_summarise` of many runs of fewer than :data:`BULK_ROWS` rows at once, with the
     same numbers: their preparation fails them as too short, their statistics are over their
     values, reduced along the rows of one (applications, rows) array per length (numpy's mean
@@ -1199,20 +1358,21 @@ def _bulk_short(runs: list, options: ReadOptions) -> list[ApplicationSummary]:
         with np.errstate(over="ignore", invalid="ignore"):
             power = np.abs(block["normal_force"] * block["velocity"])
             finite = np.isfinite(power).all(axis=1)
-            for v in block.values():
-                finite &= np.isfinite(v).all(axis=1)
+            for k, v in block.items():
+                if k not in absent:         # an absent signal is all NaN, never missing
+                    finite &= np.isfinite(v).all(axis=1)
             stats = {k: (v.mean(axis=1), v.min(axis=1), v.max(axis=1)) for k, v in block.items()}
             mean_power = power.mean(axis=1)
         for j in np.flatnonzero(finite):
             app_id, arrays, first_row = runs[rows[j]]
-            prep = too_short(int(length), arrays["time"])
+            prep = too_short(int(length), arrays["time"], absent)
             out[rows[j]] = ApplicationSummary(
                 id=app_id, first_row=first_row, n_samples=int(length), rate_hz=prep.rate_hz, status=prep.status,
                 reason=prep.reason, t_start=float(stats["time"][1][j]), t_end=float(stats["time"][2][j]),
                 mean={n: float(stats[n][0][j]) for n in SIGNALS[1:]},
                 min={n: float(stats[n][1][j]) for n in SIGNALS[1:]},
                 max={n: float(stats[n][2][j]) for n in SIGNALS[1:]}, mean_power=float(mean_power[j]), preparation=prep)
-    return [o if o is not None else _summarise(*run, options) for o, run in zip(out, runs)]
+    return [o if o is not None else _summarise(*run, options, absent) for o, run in zip(out, runs)]
 
 
 def _summary(app_id, arrays, first_row, prep, finite, power) -> ApplicationSummary:
@@ -1334,6 +1494,8 @@ class Procedure:
     how each application is prepared (contact phase, missing samples, offsets).
     """
 
+    absent: tuple = ()
+
     def __init__(self, path, columns: dict[str, str] | None = None, options: ReadOptions | None = None):
         self.path = Path(path)
         self.columns = _check_mapping(columns)
@@ -1341,18 +1503,20 @@ class Procedure:
         self.format = _file_format(self.path)
         _check_readable(self.path)
         self._sha256: str | None = None
+        #: signals the file does not hold (a plain file without a temperature column), all NaN
+        self.absent = file_absent(self.path, self.format, self.columns, explicit=columns or {})
         cached = _cached_index(self.path, self.columns, self.options)
         if cached is not None:
             self.index, self._sha256 = cached
             return
-        self.index: list[ApplicationSummary] = _index(self._runs(), self.options)
+        self.index: list[ApplicationSummary] = _index(self._runs(), self.options, self.absent, self.columns)
         if sum(a.n_samples for a in self.index) >= INDEX_CACHE_MIN_ROWS:
             _store_index(self.path, self.columns, self.options, self.index, self.sha256)
 
     def _runs(self, owned: bool = True) -> Iterator[tuple[int, dict, int]]:
         """(id, column -> float64 (n,), first row) of every application, streamed from the file
         (``owned``: as :func:`iter_runs`)."""
-        return iter_runs(self.path, self.format, self.columns, owned)
+        return iter_runs(self.path, self.format, self.columns, owned, self.absent)
 
     def __repr__(self) -> str:
         return f"Procedure({str(self.path)!r}, {len(self.index)} applications)"
@@ -1417,6 +1581,7 @@ class Procedure:
             "options": self.options.describe(),
             **_preparation_totals([a.decisions() for a in ok]),
             "n_rows": int(sum(r["n_rows"] for r in records)),
+            **_duplicates_dropped([a.preparation for a in self.index if a.preparation is not None]),
             **_applications_prepared(ok, [a.decisions() for a in ok]),
             "force_offset_n": _estimated_offsets([r["force_offset_n"] for r in records]),
             "force_offset_policy": self.options.force_offset,
@@ -1455,6 +1620,7 @@ class Procedure:
             "failure_applications": reason_applications((a.reason, a.id) for a in idx if a.status != "ok"),
             "problems": _problems(idx),
             "problem_kinds": problem_kinds(idx),
+            **({"absent_columns": list(self.absent)} if self.absent else {}),
         }
         if per_application:
             out["applications"] = [_application_record(a) for a in idx]
@@ -1477,6 +1643,13 @@ _PREPARATION_TOTALS = ("n_rows", "n_analysed", "trimmed_before", "trimmed_after"
 def _preparation_totals(records: list[dict]) -> dict:
     """Each of :data:`_PREPARATION_TOTALS` summed over the applications' decision records."""
     return {k: int(sum(r[k] for r in records)) for k in _PREPARATION_TOTALS}
+
+
+def _duplicates_dropped(preparations: list) -> dict:
+    """Rows dropped as exact duplicates (the same stamp and values as the row before) over all
+    applications, failed ones included (their rows are dropped too), and in how many."""
+    counts = [p.n_duplicates for p in preparations]
+    return {"n_duplicates": int(sum(counts)), "applications_deduplicated": sum(1 for c in counts if c)}
 
 
 def _applications_prepared(index: list[ApplicationSummary], records: list[dict]) -> dict:
@@ -1596,6 +1769,7 @@ def _application_record(a: ApplicationSummary) -> dict:
     rate, its source and metadata (if from a profile's file) and its decisions."""
     return {"id": a.id, "first_row": a.first_row, "status": a.status,
             "reason": a.reason, "rate_hz": a.rate_hz,
+            "n_duplicates": a.preparation.n_duplicates if a.preparation is not None else 0,
             **({"source": a.source, "metadata": a.metadata} if a.source else {}),
             **a.decisions()}
 
