@@ -72,3 +72,24 @@ def test_shift_expansion_is_exact():
     for k in range(2):
         shifted = dict(vals, mu=vals["mu"] + d[k, 0], T_p=vals["T_p"] + d[k, 1])
         np.testing.assert_allclose(Psi @ C[k], lib.evaluate(shifted, 0), rtol=1e-10)
+
+
+def test_a_law_symmetric_in_two_parameters_is_refused_without_solving(tmp_path, monkeypatch):
+    """mu' = -alpha (mu - mu_a)(mu - mu_b)(mu - mu_c): the coefficients (-alpha, alpha (a + b + c),
+    -alpha (ab + bc + ca), alpha abc) are unchanged when two roots are interchanged, so every
+    solution has twins (six: the permutations of the roots) and the map is not unique. sympy's
+    solve of that system ran for over 10 minutes (a whole study printed nothing until its timeout);
+    the symmetry is now found first and the law refused in one line, sympy.solve never called.
+    Ostermeyer's map (no such symmetry) is unchanged."""
+    from test_hostile_round10_models import _cubic
+
+    from modelgen.errors import UserError
+
+    law = _cubic(tmp_path).symbolic.friction_law
+    monkeypatch.setattr(sympy, "solve", lambda *a, **k: pytest.fail("sympy.solve called"))
+    with pytest.raises(UserError, match=r"uniquely \(they are unchanged when mu_a and mu_b are interchanged\)"):
+        L._derive_known_structure(law)
+    monkeypatch.undo()
+    mu_a, mu_b = (next(p for p in law.params if p.name == n) for n in ("mu_a", "mu_b"))
+    assert L._interchangeable([sympy.Eq(sympy.Symbol("c"), mu_a - mu_b)], (mu_a, mu_b)) is None
+    assert L._interchangeable([sympy.Eq(sympy.Symbol("c"), mu_a * mu_b)], (mu_a, mu_b)) == (mu_a, mu_b)

@@ -285,6 +285,11 @@ def _unique_solution(law, equations: list, params: tuple) -> dict:
     def determines(solutions) -> bool:
         return len(solutions) == 1 and set(solutions[0]) == set(params)
 
+    swapped = _interchangeable(equations, params)
+    if swapped:
+        raise UserError(f"friction law {law.name!r}: the regression coefficients do not determine the parameters "
+                        f"{', '.join(p.name for p in params)} uniquely (they are unchanged when {swapped[0].name} "
+                        f"and {swapped[1].name} are interchanged)")
     solutions = sympy.solve(equations, params, dict=True) if len(equations) == len(params) else []
     if not solutions and len(equations) > len(params):
         for subset in itertools.combinations(equations, len(params)):
@@ -296,6 +301,22 @@ def _unique_solution(law, equations: list, params: tuple) -> dict:
         raise UserError(f"friction law {law.name!r}: the regression coefficients do not determine "
                         f"the parameters {', '.join(p.name for p in params)} uniquely")
     return {p.name: str(sympy.simplify(solutions[0][p])) for p in params}
+
+
+def _interchangeable(equations: list, params: tuple) -> tuple | None:
+    """Two parameters whose interchange leaves every coefficient expression as it is
+    (``-alpha (mu - mu_a)(mu - mu_b)(mu - mu_c)``: its coefficients are symmetric in the three
+    roots), or None. Every solution then has a twin with the two swapped, so the parameters are
+    not determined uniquely; sympy's solve of such a system (the roots of a general cubic in
+    radicals) ran for more than 10 minutes before saying so."""
+    import sympy
+
+    exprs = [sympy.expand(eq.rhs) for eq in equations]
+    present = set().union(*(e.free_symbols for e in exprs)) if exprs else set()
+    for p, q in itertools.combinations([p for p in params if p in present], 2):
+        if all(sympy.expand(e.xreplace({p: q, q: p})) == e for e in exprs):
+            return p, q
+    return None
 
 
 def known_structure(law) -> Library:
