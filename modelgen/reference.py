@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from .evaluator import Evaluator, law_growth_reason, law_grows, law_signs, sort_descending
-from .lawsim.steady import NOT_A_ROOT, is_root_batch
+from .lawsim.steady import NOT_A_ROOT, RELAX_STEPS, is_root_batch
 from .symbolic.numeric import vector_function
 
 NEWTON_MAX_ITERATIONS = 60
@@ -61,6 +61,7 @@ class ReferenceEvaluator(Evaluator):
         self._reasons = [reason for reason, _ in sym.validity]
         self._conditions = vector_function([expr for _, expr in sym.validity], both)
         self._law_index = [list(sym.states).index(s) for s in sym.friction_states]
+        self._n_law = len(sym.friction_states)
         # each set's steady state (Newton's root or the closed form's branch) checked for a law
         # that grows, when at the defaults it is one where the law relaxes (GeneratedEvaluator)
         self._tracks = False
@@ -83,6 +84,8 @@ class ReferenceEvaluator(Evaluator):
             X, converged, root = self._newton(P)
             for i in np.flatnonzero(~(converged & root)):     # continued from the defaults
                 found = self._continued(P[:, i:i + 1])
+                if found is None or not found[1]:         # across a flat tail: the law's own flow
+                    found = self._relaxed(P[:, i:i + 1]) or found
                 if found is not None:
                     converged[i] = True
                     if found[1]:
@@ -130,6 +133,31 @@ class ReferenceEvaluator(Evaluator):
                 dt = (u - t) / 2.0
                 ok = np.array([dt >= 1.0 / 1024])
         return (X, bool(root[0])) if ok[0] and t == 1.0 else None
+
+    def _relaxed(self, Q: np.ndarray):
+        """``(X, root)`` of the one set ``Q`` (n_params, 1) where Newton and the continuation do
+        not reach a root, as the generated evaluators' ``relaxed``: the law states (the last
+        unknowns; their rows are the law's rates) follow the limited relaxation from the guess,
+        ``z += h r / (1 + h |dr_i/dz_i|)`` over :data:`modelgen.lawsim.steady.RELAX_STEPS`, the
+        mechanics held at the guess, then Newton on the whole residual; None where Newton does
+        not converge from there. Newton runs along a flat tail of the rate (``-a (z + tanh(z)/2
+        - z2 v_r)/(1 + (z - z2 v_r)^4)`` from the root at z2 = 5 to z2 = 20: its basin is
+        about 0.7 wide and the residual falls towards the tail); the relaxation follows the
+        law's own flow across it."""
+        k, n_law = self._n_mad, self._n_law
+        if not n_law:
+            return None
+        X = self._guess(Q, 1)
+        law = slice(k - n_law, k)
+        with np.errstate(all="ignore"):
+            for h in RELAX_STEPS:
+                R = self._residual(np.vstack([Q, X]), 1)[law, 0]
+                J = self._jacobian(np.vstack([Q, X]), 1).reshape(k, k)
+                dz = h * R / (1.0 + h * np.abs(np.diag(J)[law]))
+                if np.all(np.isfinite(dz)) and np.all(np.isfinite(X[law, 0] + dz)):
+                    X[law, 0] += dz
+        X, ok, root = self._newton(Q, X)
+        return (X, bool(root[0])) if ok[0] else None
 
     def _newton(self, P: np.ndarray, X: np.ndarray | None = None):
         n, k = P.shape[1], self._n_mad
