@@ -4,6 +4,11 @@ the symbolic derivation, the study and the report alike)."""
 from __future__ import annotations
 
 
+#: how the closed form picks the root it uses among several relaxing ones (the entry's
+#: ``chosen`` says it; an entry without one is the closed form's)
+CLOSEST = "of the relaxing roots the one closest to the unloaded position"
+
+
 def steady_ambiguity(alternatives: list) -> str:
     """One sentence when the law has several relaxing steady states at the operating point
     (``alternatives``: :attr:`modelgen.symbolic.derive.SymbolicModel.steady_alternatives`, the
@@ -20,6 +25,6 @@ def steady_ambiguity(alternatives: list) -> str:
 
     used, others = alternatives[0], alternatives[1:]
     return (f"steady state not unique: the friction law relaxes at {len(alternatives)} steady "
-            f"states at the operating point; every verdict uses {root(used)}, of the relaxing roots the one "
-            f"closest to the unloaded position; also relaxing: {'; '.join(root(o) for o in others)}. Which "
+            f"states at the operating point; every verdict uses {root(used)}, "
+            f"{used.get('chosen', CLOSEST)}; also relaxing: {'; '.join(root(o) for o in others)}. Which "
             "one the brake sits at is not known from the model, so P(stable) is not determined")

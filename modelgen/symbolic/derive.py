@@ -42,7 +42,7 @@ from .similarity import check_similarity
 from .spec import FitSpec, LawSpec, ModelSpec
 
 #: bump when the derivation changes; part of the on-disk cache key
-SYMBOLIC_VERSION = 3
+SYMBOLIC_VERSION = 4
 
 
 @dataclass
@@ -525,7 +525,27 @@ class _Derivation:
                 self.spec, self.where, self.residual, self.eq_syms, self.at_defaults,
                 len(self.coords) + len(self.algebraic), frictionless, self.fstates,
                 lambda root: self.relaxes({back[s]: v for s, v in root.items()}))
+            self.alternatives = self._newton_alternatives(back)
         self.validity = self.conditions + extra
+
+    def _newton_alternatives(self, back: dict) -> list:
+        """Without a closed form: every relaxing valid root at the defaults, the evaluators' one
+        (Newton's from the model's start) first, when there are several (else []), MAD symbol ->
+        value (:func:`.steady_start.relaxing_roots`)."""
+        from .steady_start import relaxing_roots
+
+        def valid(root):
+            at = {**self.at_defaults, **{s: sp.Float(v) for s, v in root.items()}}
+            try:
+                return all(float(sp.sympify(cond).xreplace(at)) > 0 for _, cond in self.conditions)
+            except (TypeError, ValueError):
+                return False
+
+        roots = relaxing_roots(self.residual, self.eq_syms, self.at_defaults, self.steady_defaults,
+                               len(self.coords) + len(self.algebraic),
+                               lambda root: self.relaxes({back[s]: v for s, v in root.items()}), valid)
+        self.chosen = "the one Newton reaches at the defaults from the model's start"
+        return [{back[s]: v for s, v in root.items()} for root in roots] if len(roots) > 1 else []
 
     def relaxes(self, values: dict) -> bool:
         """Whether the friction law's own dynamics relax at a steady state ``values`` (MAD
@@ -656,7 +676,10 @@ class _Derivation:
 
     def _alternatives(self) -> list:
         """:attr:`SymbolicModel.steady_alternatives`: per relaxing root at the defaults (the
-        used one first) the law states there and the brake's max Re (eigenvalues of A)."""
+        used one first) the law states there and the brake's max Re (eigenvalues of A); the
+        first also says how it was chosen (``chosen``)."""
+        from ..lawsim.roots import CLOSEST
+
         out = []
         for values in getattr(self, "alternatives", []):
             at = {**self.defaults, **{self.to_eq[u]: sp.Float(v) for u, v in values.items()}}
@@ -667,6 +690,8 @@ class _Derivation:
                 max_real = float("nan")
             out.append({"states": {str(u): float(values[u]) for u in values if self.to_eq[u] in self.fstates_eq()},
                         "max_real": max_real})
+        if out:     # how the used root (the first) was chosen among them
+            out[0]["chosen"] = getattr(self, "chosen", CLOSEST)
         return out
 
     def fstates_eq(self) -> set:

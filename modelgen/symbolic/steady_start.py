@@ -212,3 +212,110 @@ def _default_root(residual: sp.Matrix, unknowns: list, defaults: dict, linear_gu
     why = ASYMPTOTE if asymptote else ("Newton from the mechanics at rest and the law's states there does not "
                                        "converge to a finite value")
     return None, f"the steady state is not finite at the default parameters ({why})", False
+
+
+#: the most roots :func:`relaxing_roots` collects at the defaults (relaxing or not)
+MAX_ROOTS = 8
+#: law-state multiples of the root found that :func:`relaxing_roots` also starts from
+STATE_FACTORS = (0.5, 1.5, 2.0, -1.0)
+
+
+def relaxing_roots(residual: sp.Matrix, unknowns, defaults: dict, found: dict, n_mechanics: int, relaxes,
+                   valid=None) -> list[dict]:
+    """Every root of the steady-state residual at the defaults where the friction law relaxes
+    and the validity conditions hold (``valid(root)``), ``found`` (the evaluators' root at the
+    defaults) first: ``[found]`` when it is the only one, [] when ``found`` itself grows.
+
+    Newton without a closed form reaches one root; a law with several relaxing steady states
+    (``-alpha (mu - 0.5)((mu - 0.5)^2 - 0.04) + 0.02 tanh(10 mu)``: 0.272, 0.738 relaxing,
+    0.503 growing) was solved at one of them without a word. The other roots are searched by
+    **deflated Newton** (Farrell, Birkisson and Funke 2015): Newton on ``m(x) f(x)`` with
+    ``m = prod_i (1/|x - r_i|^2 + 1)`` over the roots ``r_i`` known so far (each step the
+    Newton step ``u`` scaled by ``1/(1 - u . grad log m)``), which cannot converge to a known
+    root again; from beside ``found`` (its law states moved by 1 % of 1 + |state|, either way)
+    and from the law-state starts (:data:`STATE_STARTS`, multiples :data:`STATE_FACTORS` of
+    ``found``'s states), the mechanics at ``found``, each start repeated until it reaches no
+    new root, at most :data:`MAX_ROOTS` roots. Each root is polished
+    by Newton and must pass :func:`is_root` (a root, not an asymptote)."""
+    unknowns = list(unknowns)
+    if relaxes is None or not relaxes(found):
+        return []
+    f, J = _functions(residual.xreplace(defaults), unknowns)
+    x0 = np.array([float(found[u]) for u in unknowns])
+    law0 = x0[n_mechanics:]
+    near = [law0 + k * 0.01 * (1.0 + np.abs(law0)) for k in (1.0, -1.0)]     # beside found, not on it
+    starts = [np.concatenate([x0[:n_mechanics], s]) for s in
+              near + [np.full(law0.size, v) for v in STATE_STARTS] + [k * law0 for k in STATE_FACTORS]]
+    roots, kept = [x0], [dict(found)]
+    for start in starts if law0.size else []:
+        while len(roots) < MAX_ROOTS:
+            x = _deflated_newton(f, J, start, roots)
+            if x is None or not is_root(f, J, x) or any(_same(x, r) for r in roots):
+                break
+            roots.append(x)
+            root = dict(zip(unknowns, x))
+            if relaxes(root) and (valid is None or valid(root)):
+                kept.append(root)
+    return kept
+
+
+def _same(x, root) -> bool:
+    return bool(np.all(np.abs(x - root) <= 1e-7 * (1.0 + np.abs(root))))
+
+
+def _deflation(x, roots) -> tuple[float, np.ndarray]:
+    """``(m(x), grad log m(x))`` of the deflation ``m = prod_i (1/|e_i|^2 + 1)``, ``e_i = (x - r_i)
+    / (1 + |r_i|)`` (each unknown on its root's scale)."""
+    m, eta = 1.0, np.zeros_like(x)
+    for r in roots:
+        scale = 1.0 + np.abs(r)
+        e = (x - r) / scale
+        n2 = float(e @ e)
+        if n2 == 0.0:
+            return np.inf, eta
+        m *= 1.0 / n2 + 1.0
+        eta += -2.0 * e / scale / (n2 * (1.0 + n2))
+    return m, eta
+
+
+def _deflated_newton(f, J, start, roots, max_iter: int = 100) -> np.ndarray | None:
+    """Newton on the deflated residual ``m(x) f(x)`` (:func:`_deflation`) from ``start``, with a
+    backtracking line search on ``m |f|``; then plain Newton polishes the point. None when it
+    stops (not finite, no decrease, no convergence)."""
+    x = np.asarray(start, dtype=np.float64).copy()
+    with np.errstate(all="ignore"):
+        r = f(x)
+        m, eta = _deflation(x, roots)
+        for _ in range(max_iter):
+            if not (np.all(np.isfinite(r)) and np.isfinite(m)):
+                return None
+            if np.max(np.abs(r), initial=0.0) <= TOLERANCE * (1.0 + np.max(np.abs(x), initial=0.0)):
+                return _polished(f, J, x)
+            jac = J(x)
+            if not np.all(np.isfinite(jac)):
+                return None
+            u = np.linalg.lstsq(jac, -r, rcond=None)[0]
+            denominator = 1.0 - float(eta @ u)
+            step = u / denominator if denominator != 0.0 else u
+            norm, t = m * np.max(np.abs(r)), 1.0
+            for _ in range(30):
+                trial = x + t * step
+                r_trial = f(trial)
+                m_trial, eta_trial = _deflation(trial, roots)
+                if np.all(np.isfinite(r_trial)) and m_trial * np.max(np.abs(r_trial)) < norm:
+                    break
+                t /= 2
+            else:
+                return None
+            x, r, m, eta = trial, r_trial, m_trial, eta_trial
+    return None
+
+
+def _polished(f, J, x, steps: int = 3) -> np.ndarray | None:
+    """A few full Newton steps from ``x`` (near a root); None when a value is not finite."""
+    for _ in range(steps):
+        jac, r = J(x), f(x)
+        if not (np.all(np.isfinite(jac)) and np.all(np.isfinite(r))):
+            return None
+        x = x - np.linalg.lstsq(jac, r, rcond=None)[0]
+    return x if np.all(np.isfinite(x)) else None
