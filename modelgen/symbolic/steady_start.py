@@ -227,8 +227,8 @@ def relaxing_roots(residual: sp.Matrix, unknowns, defaults: dict, found: dict, n
     defaults) first: ``[found]`` when it is the only one, [] when ``found`` itself grows.
 
     Newton without a closed form reaches one root; a law with several relaxing steady states
-    (``-alpha (mu - 0.5)((mu - 0.5)^2 - 0.04) + 0.02 tanh(10 mu)``: 0.272, 0.738 relaxing,
-    0.503 growing) was solved at one of them without a word. The other roots are searched by
+    (``-alpha ((mu - 0.5)^3 - 0.04 (mu - 0.5)) + 0.001 alpha tanh(10 mu v_r)``: 0.31386 and
+    0.71149 relaxing, 0.47459 growing) was solved at one of them without a word. The other roots are searched by
     **deflated Newton** (Farrell, Birkisson and Funke 2015): Newton on ``m(x) f(x)`` with
     ``m = prod_i (1/|x - r_i|^2 + 1)`` over the roots ``r_i`` known so far (each step the
     Newton step ``u`` scaled by ``1/(1 - u . grad log m)``), which cannot converge to a known
