@@ -160,4 +160,26 @@ def test_the_per_set_steady_state_is_found_across_a_flat_tail(tmp_path):
         ev = model.evaluator(backend)
         assert ev.validity(sets)[0].tolist() == [True, True, True], backend
         assert ev.equilibrium(sets)["z"] == pytest.approx([z for _, z in truth], rel=1e-12), backend
-        assert ev.max_real(sets)[:2] == pytest.approx([e for e, _ in truth[:2]], rel=1e-7), backend
+        assert ev.max_real(sets) == pytest.approx([e for e, _ in truth], rel=1e-8), backend
+
+
+@pytest.mark.slow
+def test_the_state_matrix_of_a_rational_rate_is_not_expanded_into_cancellation(tmp_path):
+    """The same law's state matrix: the derivation's tidy form (sympy's cancel) expanded
+    d/dv_r of -a N/(1 + (z - z2 v_r)^4) over the common denominator into polynomials of degree
+    8 in z and z2 v_r, whose terms (50^8 = 3.9e13 at z2 = 50) cancel to a value of order 100:
+    the entry d(z')/d(x1') came out -85 (reference) instead of -a z2 (3 y^4 + 2 y^3 - 1)/(1 +
+    y^4)^2 = -94.1 (y = -1/2), and the brake's max Re was 0.479 (reference), 0.391 (NumPy, C)
+    against 0.394 (hand linearisation); at z2 = 12 it was 1.7e-6 off. An expression is now kept
+    as it is when its tidy form has more than twice its operations (+10): every evaluator gives
+    the hand linearisation's max Re to 1e-8 from z2 = 1.2 to 50 (the shipped models' generated
+    code is unchanged)."""
+    from test_hostile_round9_models import _unmeasured_law
+    from test_hostile_round10_models import TAIL_RATE, _tail_hoffmann
+
+    _unmeasured_law(tmp_path, TAIL_RATE, z2=5.0)
+    model = modelgen.load_model(tmp_path / "m.toml")
+    sets = {"z2": [1.2, 5.0, 8.0, 12.0, 20.0, 50.0, -7.0]}
+    truth = [_tail_hoffmann(z2)[0] for z2 in sets["z2"]]
+    for backend in ("reference", "numpy", "c"):
+        assert model.evaluator(backend).max_real(sets) == pytest.approx(truth, rel=1e-8), backend

@@ -204,16 +204,23 @@ def expansion_terms(expr, cap: int = 10**9) -> int:
 def _tidy(expr):
     """Cheap canonical form: cancel rational structure (no trig/hyperbolic simplification).
 
-    Expressions that would expand to more than :data:`MAX_EXPANSION` terms are left as they are.
+    Expressions that would expand to more than :data:`MAX_EXPANSION` terms are left as they are,
+    and so is one whose cancelled form has more than twice its operations (+10): cancel puts a
+    rational rate's derivative over one denominator and expands it (``d/dv_r`` of ``-a N/(1 +
+    (z - z2 v_r)^4)`` became polynomials of degree 8 whose terms, 4e13 at z2 = 50, cancel to
+    about 100 in double precision: the state matrix entry -85 instead of -94.1).
     """
     if isinstance(expr, sp.MatrixBase):
         return expr.applyfunc(_tidy)
     if expansion_terms(expr) > MAX_EXPANSION:
         return expr
     try:
-        return sp.factor_terms(sp.cancel(expr))
+        tidy = sp.factor_terms(sp.cancel(expr))
     except (sp.PolynomialError, TypeError, NotImplementedError):
         return expr
+    if sp.count_ops(tidy) > 2 * sp.count_ops(expr) + 10:
+        return expr
+    return tidy
 
 
 def _real(name: str) -> sp.Symbol:
