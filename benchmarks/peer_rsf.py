@@ -29,6 +29,7 @@ import argparse
 import ast
 import csv
 import os
+import re
 import sys
 import tempfile
 from pathlib import Path
@@ -276,6 +277,17 @@ def _cells(fits: list[dict], truth: dict) -> list[str]:
     return cells
 
 
+def _refusals(fits: list[dict]) -> str:
+    """The fits' distinct reasons, those of the input check once with the range of its shifts."""
+    shifts = [float(m.group(1)) for f in fits for m in [re.search(r"by ([0-9.]+) standard errors", f["reason"])]
+              if m and f["reason"].startswith("inputs not resolved")]
+    reasons = sorted({f["reason"] for f in fits if not f["reason"].startswith("inputs not resolved")})
+    if shifts:
+        reasons.append(f"inputs not resolved by the sampling ({len(shifts)}x): shift "
+                       f"{min(shifts):.3g}-{max(shifts):.3g} standard errors")
+    return "; ".join(reasons)
+
+
 def fit_table(cases: dict, seeds: int, noise: float, tmp: Path) -> list[tuple]:
     rows = []
     for name, case in cases.items():
@@ -312,8 +324,7 @@ def fit_table(cases: dict, seeds: int, noise: float, tmp: Path) -> list[tuple]:
                 fits = _fit(data, tmp / f"fit_{name}_{label.split()[0]}", model)
             ok = [f for f in fits if f["status"] == "ok"]
             if not ok:
-                reasons = sorted({f["reason"] for f in fits})
-                rows.append((name, label, f"0/{len(fits)}", "refused: " + "; ".join(reasons)))
+                rows.append((name, label, f"0/{len(fits)}", "refused: " + _refusals(fits)))
                 continue
             rows.append((name, label, f"{len(ok)}/{len(fits)}", *_cells(ok, truth)))
     return rows

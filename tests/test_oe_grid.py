@@ -14,7 +14,7 @@ import pytest
 from benchmark_module import benchmark
 from modelgen import load_model
 from modelgen.data import Application
-from modelgen.identify import grid
+from modelgen.identify import grid, input_resolution
 from modelgen.identify.least_squares import OutputError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -139,16 +139,21 @@ def test_fast_velocity_ramps_do_not_bias_output_error():
         assert abs(est.params_[p] / truth[p] - 1.0) < 3e-3, (p, est.params_[p], truth[p])
 
 
-def test_a_grid_coarse_for_the_laws_relaxation_is_refitted_finer():
+def test_a_grid_coarse_for_the_laws_relaxation_is_refitted_finer(monkeypatch):
     """Rate-and-state at D_c 0.05 m on the ramps of benchmarks/bench_ramps.py: at 4 m/s the
     ageing law relaxes in 12.5 ms, and a 0.1 s RK4 step (8 relaxation times) is unstable. The
     fitted law's relaxation is checked along the record and the fit repeated on the grid
     whose steps it resolves (here 0.02 s, the finest with window means of the inputs): D_c
     within 0.5 % of the truth. On the 0.1 s grid (before) the fit was `ok` with D_c 2.6
-    times the truth (+156 %)."""
+    times the truth (+156 %). At this noise (COF / 1000) the ramps' corners between the
+    0.02 s nodes move mu_0 by 1.6 standard errors (:mod:`modelgen.identify.input_resolution`:
+    not ``ok``); the check is off where the grid's accuracy is measured."""
     bench = benchmark("bench_ramps")
     law = load_model("hoffmann_ratestate").law
     apps, truth = bench.procedure(0, 0.05, 0.3, apps=3, noise_scale=1e-3)
+    flagged = OutputError(law).fit(apps[2])
+    assert flagged.status_ == "non-identifiable" and flagged.diagnostics_["input_shift_se"] > 1.0
+    monkeypatch.setattr(input_resolution, "INPUT_SHIFT_SE", np.inf)
     est = OutputError(law).fit(apps[2])
     assert est.status_ == "ok", est.reason_
     assert est.diagnostics_["oe_step_law"] == pytest.approx(0.02)
@@ -175,8 +180,12 @@ def test_force_ramps_at_constant_speed_are_refined_and_do_not_bias_output_error(
     noise-free twin of each drag is fitted on the default 0.1 s grid with the ridge α, β, γ
     and δ within 0.03 standard errors of the real noise (the sensor noise scaled by 1e-3,
     z scaled back). Without the refinement (``grid.FINE = 1``: the regular grid) α was
-    0.23 and 0.21 se off on two of these four drags (β and γ 0.22 and 0.20)."""
+    0.23 and 0.21 se off on two of these four drags (β and γ 0.22 and 0.20). The input check
+    (:mod:`modelgen.identify.input_resolution`) is off: at the scaled noise the ramps' corners
+    move β by up to 4.3 of these fits' standard errors (0.004 of the real noise's)."""
     from modelgen.identify.fit import estimate
+
+    monkeypatch.setattr(input_resolution, "INPUT_SHIFT_SE", np.inf)
 
     scale = 1e-3
     apps, truth, params = _independent_drags(tmp_path, monkeypatch, 4, scale)

@@ -10,7 +10,7 @@ import pytest
 from benchmark_module import benchmark
 
 from modelgen import load_model
-from modelgen.identify import least_squares
+from modelgen.identify import input_resolution, least_squares
 
 RATE_STATE = "hoffmann_ratestate"
 
@@ -36,13 +36,20 @@ def stiff():
 
 
 @pytest.mark.parametrize(("seed", "index", "tolerance"), [(5, 1, 2e-3), (5, 3, 2e-3), (101, 4, 5e-3)])
-def test_a_law_faster_than_the_sampling_is_sub_stepped_to_the_truth(seed, index, tolerance):
+def test_a_law_faster_than_the_sampling_is_sub_stepped_to_the_truth(seed, index, tolerance, monkeypatch):
     """Before: one RK4 step per two samples, ``ok`` with a 0.6 % (seed 5, application 2),
     4.6 % (seed 5, application 4) and 18 % (seed 101, application 5: a regular grid, whose
     node values are not the windows' means where the law relaxes within a window) off, at z
     of 8 and more; with sub-steps between the grid's nodes and window means compared, a, b,
-    D_c within 0.2 % (0.5 %)."""
+    D_c within 0.2 % (0.5 %). At this noise (COF / 1000, the speed exact) the ramps' corners
+    between the 0.02 s nodes move the fits by 5.9-11.7 of their standard errors: not ``ok``
+    by the input check (:mod:`modelgen.identify.input_resolution`), which is off here, where
+    the sub-steps' accuracy against the truth is measured."""
     apps, truth = _ramps(seed)
+    est = least_squares.OutputError(load_model(RATE_STATE).law).fit(apps[index])
+    assert est.status_ == "non-identifiable" and est.diagnostics_["input_shift_se"] > 3.0
+    assert est.reason_.startswith("inputs not resolved by the sampling: with the inputs' monotone cubic")
+    monkeypatch.setattr(input_resolution, "INPUT_SHIFT_SE", np.inf)
     est = least_squares.OutputError(load_model(RATE_STATE).law).fit(apps[index])
     assert est.status_ == "ok" and est.diagnostics_["oe_substeps"] >= 2
     assert est.diagnostics_["oe_step_relaxations"] <= 0.25

@@ -78,15 +78,20 @@ def _z(est) -> dict:
 @pytest.mark.slow
 def test_no_application_is_ok_at_a_wrong_answer(tmp_path):
     """Before: applications 2 and 3 ``ok`` with mu0 0.453 ± 0.018 and 0.303 ± 0.0004, z2 1.93
-    ± 0.39 and 4.83 ± 0.03 (|z| 6-8). Now each is ``ok`` within |z| <= 3 of the truth."""
+    ± 0.39 and 4.83 ± 0.03 (|z| 6-8). Then each was ``ok`` within |z| <= 3 of the truth;
+    application 3 at a = 2.011 ± 0.0056 (z +2.0), of which 1.5 standard errors are the grid's
+    step for the one-sample speed jumps (the data's speed goes through the sample interval;
+    :func:`test_the_tail_law_at_low_noise_is_not_ok_at_its_jump_bias`): it is now not ``ok``,
+    saying why; 1 and 2 are ``ok`` within 3 standard errors."""
     fits = _fits(tmp_path, 1e-3)
     wrong = [(i + 1, est.params_, _z(est)) for i, est in enumerate(fits)
              if est.status_ == "ok" and not all(abs(v) <= 3.0 for v in _z(est).values())]
     assert not wrong
     for est in fits:
         if est.status_ != "ok":
-            assert "edge of where the law can be evaluated" in est.reason_, est.reason_
-    assert [est.status_ for est in fits] == ["ok"] * 3
+            assert est.reason_.startswith("inputs not resolved by the sampling: with each jump"), est.reason_
+    assert [est.status_ for est in fits] == ["ok", "ok", "non-identifiable"]
+    assert 1.0 < fits[2].diagnostics_["input_shift_se"] < 2.0
 
 
 @pytest.mark.slow
@@ -116,3 +121,90 @@ def test_simulate_starts_at_the_relaxing_root_beyond_the_tail(tmp_path):
         root = brentq(lambda x, s=z2 * v: x + 0.5 * np.tanh(x) - s, -200, 200)
         assert sim["z"][0] == pytest.approx(root, rel=1e-12), (z2, v)
         assert sim.attrs["start_method"] == {"z": "relaxation"}
+
+
+def _own_simulation(P: np.ndarray, t: np.ndarray, v: np.ndarray, sub: int = 2) -> np.ndarray:
+    """mu (m, n) of the law for the parameter rows P (m, 3: mu0, a, z2), RK4 at dt / sub with
+    the speed linear between samples (the generator's convention), z from its steady root
+    (Newton on z + tanh(z)/2 = z2 v_0, monotone) -- numpy, written from the law alone."""
+    mu0, a, z2 = np.atleast_2d(P).T
+    s0 = z2 * v[0]
+    z = s0 / 1.5
+    for _ in range(60):
+        z = z - (z + 0.5 * np.tanh(z) - s0) / (1.0 + 0.5 / np.cosh(z) ** 2)
+    out = np.empty((mu0.size, t.size))
+    out[:, 0] = z
+
+    def rate(z, vv):
+        s = z2 * vv
+        return -a * (z + 0.5 * np.tanh(z) - s) / (1.0 + (z - s) ** 4)
+
+    for k in range(t.size - 1):
+        h = (t[k + 1] - t[k]) / sub
+        for j in range(sub):
+            va, vb = (v[k] + (v[k + 1] - v[k]) * f for f in (j / sub, (j + 1) / sub))
+            k1 = rate(z, va)
+            k2 = rate(z + 0.5 * h * k1, 0.5 * (va + vb))
+            k3 = rate(z + 0.5 * h * k2, 0.5 * (va + vb))
+            z = z + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + rate(z + h * k3, vb))
+        out[:, k + 1] = z
+    return mu0[:, None] + TRUTH["c"] * out
+
+
+def _own_jacobian(P: np.ndarray, t, v) -> tuple[np.ndarray, np.ndarray]:
+    """Model (m, n) and its central-difference Jacobian (m, n, 3) for the rows of P, one batch."""
+    P = np.atleast_2d(P)
+    h = 1e-6 * np.maximum(np.abs(P), 1e-3)
+    rows = [P] + [P + np.eye(3)[j] * h[:, [j]] for j in range(3)] + [P - np.eye(3)[j] * h[:, [j]] for j in range(3)]
+    sims = _own_simulation(np.vstack(rows), t, v).reshape(7, P.shape[0], t.size)
+    return sims[0], np.stack([(sims[1 + j] - sims[4 + j]) / (2 * h[:, [j]]) for j in range(3)], axis=-1)
+
+
+@pytest.mark.slow
+def test_the_tail_law_at_low_noise_is_not_ok_at_its_jump_bias(tmp_path, monkeypatch):
+    """Application 3 at COF noise 1e-4: ``ok`` with a = 2.0085 ± 0.0008 (z +10.7). Not a
+    covariance too small: scipy's least squares on the same samples (the law integrated here
+    with the speed linear between samples) gives a = 2.0003 ± 0.0005 (z +0.5), and a parametric
+    bootstrap (data re-simulated from that fit, new noise, refitted here) has SD(a) of the
+    same size as modelgen's standard error. The fit is biased: its grid integrates each one-sample
+    speed jump as a step at the half sample, the data (and a rig) went through the interval;
+    the law's rate is steep in the speed there (``(1 + (z - z2 v)^4)`` small while the speed
+    passes the state), so the path within that one sample moves a by 10 standard errors.
+    Now the fit is not ``ok`` and says so; with the check off it is ``ok`` at the bias."""
+    from scipy.optimize import least_squares as scipy_least_squares
+
+    from modelgen.identify import input_resolution
+
+    app = _applications(1e-4)[2]
+    t, v, mu = app.time, np.asarray(app.velocity), np.asarray(app.mu)
+    truth = np.array([TRUTH[n] for n in FREE])
+    # the independent fit: scipy least squares, Gauss-Newton standard errors from its residual
+    res = scipy_least_squares(lambda p: _own_simulation(p, t, v)[0] - mu, truth * 1.01,
+                              jac=lambda p: _own_jacobian(p, t, v)[1][0], method="lm", xtol=1e-12)
+    s2 = res.fun @ res.fun / (t.size - 3)
+    own_se = np.sqrt(np.diag(s2 * np.linalg.inv(res.jac.T @ res.jac)))
+    assert np.all(np.abs(res.x - truth) <= 3 * own_se), (res.x, own_se)
+    # parametric bootstrap: re-simulated from the fit, new noise, refitted by Gauss-Newton (batched)
+    rng = np.random.default_rng(7)
+    B = 24
+    data = _own_simulation(res.x, t, v)[0] + 1e-4 * rng.standard_normal((B, t.size))
+    P = np.repeat(res.x[None, :], B, axis=0)
+    for _ in range(4):
+        model, J = _own_jacobian(P, t, v)
+        P = P + np.array([np.linalg.lstsq(J[b], data[b] - model[b], rcond=None)[0] for b in range(B)])
+    boot_sd = P.std(axis=0, ddof=1)
+    # modelgen's fit as it was (the check off): ok, its standard error of the bootstrap's size, 10+ se off
+    monkeypatch.setattr(input_resolution, "INPUT_SHIFT_SE", np.inf)
+    law = _law(tmp_path)
+    before = least_squares.OutputError(law).fit(app)
+    se_a = np.sqrt(before.covariance_[before.law.params.index("a"), before.law.params.index("a")])
+    assert before.status_ == "ok" and _z(before)["a"] > 8.0
+    assert 0.5 < se_a / boot_sd[1] < 2.5, (se_a, boot_sd)
+    assert abs(before.params_["a"] - res.x[1]) > 8 * boot_sd[1]
+    # now: the jump's path moves the fit beyond its standard errors, and the fit says so
+    monkeypatch.undo()
+    now = least_squares.OutputError(law).fit(app)
+    assert now.status_ == "non-identifiable"
+    assert now.reason_.startswith("inputs not resolved by the sampling: with each jump of an input a ramp")
+    assert now.diagnostics_["input_shift_se"] > 8.0
+    assert all(np.isnan(now.params_[n]) for n in FREE)

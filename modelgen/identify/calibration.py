@@ -333,7 +333,9 @@ def _twin_fit(still, law, strategy: str, noisy):
     if strategy == "algebraic":
         return AlgebraicLeastSquares(law).fit(still, signals)
     start = {k: v for k, v in noisy.params_.items() if np.isfinite(v)}
-    return _output_error(law, strategy, start, getattr(noisy, "w_", None)).fit(still, signals)
+    est = _output_error(law, strategy, start, getattr(noisy, "w_", None))
+    est.check_inputs = False        # the twin's estimate is the noisy fit's target, not a result
+    return est.fit(still, signals)
 
 
 def _se(est, names) -> np.ndarray:
@@ -748,7 +750,9 @@ def _measured_fit(law, names, rule: list, constant, noisy) -> list:
     its sensors show it best, where a rule (the Ostermeyer COF offset) folds only to first
     order. NaN where that fit is not ok."""
     start = {**{n: v for n, v in noisy.params_.items() if np.isfinite(v)}, **dict(zip(names, rule))}
-    ref = OutputError(law, start=start, weights=getattr(noisy, "w_", None)).fit(constant, Signals(constant))
+    ref = OutputError(law, start=start, weights=getattr(noisy, "w_", None))
+    ref.check_inputs = False        # a noise-free twin: its estimate is a target, not a result
+    ref = ref.fit(constant, Signals(constant))
     return [ref.params_[n] if ref.status_ == "ok" else np.nan for n in names]
 
 

@@ -205,6 +205,7 @@ class _LeastSquares(Estimator):
             J, solution.r, opts.rcond, time_index=self._time_index(solution.r),
             noise=self._noise_layout(solution.r))
         cov_theta = cov_theta[:k, :k]
+        self.cov_theta_ = cov_theta
         degenerate = {i for i in degenerate if i < k}
         p = self.transform_.full(solution.theta[:k])
         factor = self.transform_.jacobian_factor(solution.theta[:k])
@@ -745,6 +746,10 @@ class OutputError(_LeastSquares):
         #: RK4 steps per comparison interval (:meth:`.casadi_law.CasadiLaw._step`): 1, more
         #: where the finest grid does not resolve the fitted law (:meth:`_not_resolved`)
         self.substeps = 1
+        #: whether an ``ok`` fit is checked for inputs the sampling does not resolve
+        #: (:meth:`_inputs_not_resolved`; off for the calibration's noise-free twin, whose
+        #: standard errors are not the noisy fit's and whose estimate is its target)
+        self.check_inputs = True
 
     def fit(self, application, signals=None) -> OutputError:
         signals = self._start(application, signals)
@@ -782,6 +787,8 @@ class OutputError(_LeastSquares):
         if self._resolved_refit(application, signals, worst, stride, self.status_ in ("ok", "non-identifiable")):
             return self
         self._not_resolved(worst, stride, signals.dt)
+        if self._inputs_not_resolved(application, signals, stride):
+            return self
         self._finish(signals)
         return self
 
@@ -848,6 +855,17 @@ class OutputError(_LeastSquares):
         self.diagnostics_["oe_step_relaxations"] = worst
         if not (FLAG_UNRESOLVED and worst > _grid.MAX_STEP_RELAXATIONS and self.status_ in ("ok", "non-identifiable")):
             return
+        self._blank_fitted()
+        step = stride * dt / self.substeps
+        note = (f"not resolved: the law relaxes faster than the sampling (an RK4 step of {step:.3g} s, "
+                f"{self.substeps} per comparison step of {stride} sample{'s' if stride > 1 else ''}, is {worst:.2g} "
+                f"of the fitted law's relaxation times, > {_grid.MAX_STEP_RELAXATIONS:g}): its transients fall "
+                "between the samples and the values are not the law's; sample faster")
+        self.reason_ = f"{self.reason_}; {note}" if self.status_ == "non-identifiable" and self.reason_ else note
+        self.status_ = "non-identifiable"
+
+    def _blank_fitted(self) -> None:
+        """Every fitted parameter NaN, and its rows and columns of the covariance."""
         law = self.law
         fitted = [n for n in law.params if n not in law.fixed]
         self.params_ = {**self.params_, **{n: float("nan") for n in fitted}}
@@ -856,13 +874,43 @@ class OutputError(_LeastSquares):
             self.covariance_ = self.covariance_.copy()
             self.covariance_[index, :] = np.nan
             self.covariance_[:, index] = np.nan
-        step = stride * dt / self.substeps
-        note = (f"not resolved: the law relaxes faster than the sampling (an RK4 step of {step:.3g} s, "
-                f"{self.substeps} per comparison step of {stride} sample{'s' if stride > 1 else ''}, is {worst:.2g} "
-                f"of the fitted law's relaxation times, > {_grid.MAX_STEP_RELAXATIONS:g}): its transients fall "
-                "between the samples and the values are not the law's; sample faster")
-        self.reason_ = f"{self.reason_}; {note}" if self.status_ == "non-identifiable" and self.reason_ else note
+
+    def _inputs_not_resolved(self, application, signals, stride: int) -> bool:
+        """An ``ok`` fit whose estimate depends on how the inputs went between the nodes by
+        more than its standard errors (:func:`.input_resolution.input_shift`: the fitted law
+        driven by the inputs' monotone cubic between the nodes instead of the line moves a
+        parameter by more than :data:`.input_resolution.INPUT_SHIFT_SE` standard errors;
+        diagnostic ``input_shift_se``, the largest shift). On a grid coarser than two samples
+        the fit is repeated on a finer one (True; the shift falls with the square of the
+        interval, diagnostic ``oe_step_inputs``); on the finest it is not ``ok``: every fitted
+        parameter NaN, ``non-identifiable`` with the reason (as :meth:`_not_resolved`)."""
+        from . import input_resolution
+
+        if self.status_ != "ok" or not FLAG_UNRESOLVED or not self.check_inputs:
+            return False
+        se = np.sqrt(np.abs(np.diag(self.cov_theta_)))
+        shifts = input_resolution.input_shift(self, se)
+        if shifts is None:
+            return False
+        kind, shift = max(shifts.items(), key=lambda item: float(np.max(np.nan_to_num(item[1], nan=np.inf))))
+        worst = int(np.argmax(np.nan_to_num(shift, nan=np.inf)))
+        size = float(shift[worst])
+        self.diagnostics_["input_shift_se"] = size
+        if not size > input_resolution.INPUT_SHIFT_SE:
+            return False
+        if stride > 2 and kind == "cubic":     # a finer grid straightens the line, not a jump
+            finer = max(2, min(stride - 1, int(stride * np.sqrt(0.5 * input_resolution.INPUT_SHIFT_SE / size))))
+            self.options = dataclasses.replace(self.options, oe_step=finer * signals.dt)
+            self.fit(application, signals)
+            self.diagnostics_.setdefault("oe_step_inputs", self.options.oe_step)
+            return True
+        self._blank_fitted()
         self.status_ = "non-identifiable"
+        self.reason_ = (f"inputs not resolved by the sampling: {input_resolution.RECONSTRUCTIONS[kind]} the fitted "
+                        f"law moves {self.transform_.names[worst]} by {size:.3g} standard errors "
+                        f"(> {input_resolution.INPUT_SHIFT_SE:g}): the law responds within a sampling interval to how "
+                        "the inputs go between the samples, which the samples do not show, so the values and their "
+                        "standard errors do not hold; sample faster")
 
     def _rest_inputs(self, signals, evaluate, raw, band, bad, inputs, stride) -> None:
         """The states' inputs at the samples that are undefined only within their noise band
