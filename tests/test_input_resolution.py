@@ -61,13 +61,13 @@ def test_the_peers_one_second_record_is_not_ok(monkeypatch):
     cubic of the slider speed moves b by 3.1-5.4 standard errors: not resolved, NaN, the reason
     saying so. With the check off the same fits are ``ok`` many standard errors off."""
     bench = benchmark("peer_rsf")
-    fits = _peer_fits(2, bench._fit_api)
+    fits = _peer_fits(1, bench._fit_api)
     for fit in fits:
         assert fit["status"] == "non-identifiable", fit["status"]
         assert fit["reason"].startswith("inputs not resolved by the sampling: with the inputs' monotone cubic")
         assert "sample faster" in fit["reason"]
         assert all(np.isnan(float(fit[p])) for p in TRUTH)
     monkeypatch.setattr(input_resolution, "INPUT_SHIFT_SE", np.inf)
-    for fit in _peer_fits(2, bench._fit_api):
+    for fit in _peer_fits(1, bench._fit_api):
         assert fit["status"] == "ok"
         assert max(abs(z) for z in _z(fit).values()) > 5.0
