@@ -9,6 +9,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 from benchmark_module import benchmark
 from scipy.interpolate import PchipInterpolator
 
@@ -56,6 +57,7 @@ def _z(fit: dict) -> dict:
     return {p: (float(fit[p]) - value) / float(fit[f"se_{p}"]) for p, value in TRUTH.items()}
 
 
+@pytest.mark.slow
 def test_the_peers_one_second_record_is_not_ok(monkeypatch):
     """Before: 8/8 ``ok`` with z of a and b +7.7 to +16. The fitted law driven by the monotone
     cubic of the slider speed moves b by 3.1-5.4 standard errors: not resolved, NaN, the reason
