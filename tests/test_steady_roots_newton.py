@@ -183,3 +183,71 @@ def test_the_state_matrix_of_a_rational_rate_is_not_expanded_into_cancellation(t
     truth = [_tail_hoffmann(z2)[0] for z2 in sets["z2"]]
     for backend in ("reference", "numpy", "c"):
         assert model.evaluator(backend).max_real(sets) == pytest.approx(truth, rel=1e-8), backend
+
+
+# q' = -kr (sin(wn (q - cc)) + 0.5 (q - cc) v_r): relaxing roots every ~0.3 in q, both signs
+WAVY_LAW = """
+[law]
+name = "wavy"
+inputs = ["v_r"]
+coefficient = "q"
+
+[parameters]
+kr = { default = 0.5, unit = "1/s", description = "relaxation rate", sign = "positive" }
+wn = { default = 20.0, unit = "-", description = "wave number" }
+cc = { default = 0.4, unit = "-", description = "centre" }
+
+[states.q]
+rate = "-kr*(sin(wn*(q - cc)) + 0.5*(q - cc)*v_r)"
+
+[measured]
+v_r = "velocity"
+coefficient = "mu"
+"""
+
+
+def _wavy_max_real(q, v=1.0, kr=0.5, wn=20.0, cc=0.4, m=1.0, k1=17.5, k2=18.0, k=10.0, c1=0.7471, c2=0.5985,
+                   g=9.81):
+    """The Hoffmann brake with the wavy law's state as its coefficient, linearised by hand."""
+    K11, K22, K12 = k1 + k / 2, k2 + k / 2, -k / 2
+    _, x2 = np.linalg.solve([[K11, K12 + q * k2], [K12, K22]], [0.0, -m * g])
+    Fn = -k2 * x2
+    dq = -kr * (wn * np.cos(wn * (q - cc)) + 0.5 * v)
+    dv = -kr * 0.5 * (q - cc)
+    A = np.zeros((5, 5))
+    A[0, 2] = A[1, 3] = 1.0
+    A[2] = [-K11 / m, (-K12 - q * k2) / m, -c1 / m, 0.0, Fn / m]
+    A[3] = [-K12 / m, -K22 / m, 0.0, -c2 / m, 0.0]
+    A[4] = [0.0, 0.0, -dv, 0.0, dq]     # v_r = v - x1'
+    return sl.eigvals(A).real.max()
+
+
+def test_newton_starts_at_a_root_with_a_physical_coefficient(tmp_path):
+    """The linearisation at zero led Newton to q = -0.51862, where the law relaxes, and the model
+    was refused at load for its coefficient -0.518617, outside [0, 2], while seven roots with a
+    coefficient in [0, 2] relax too (brentq). The start is now a relaxing root with a coefficient
+    of friction in the law's range (q = 1.01275 from the state start 1); the roots named beside
+    it are such roots too (the search reaches some, not all: docs/model-files.md), so P(stable)
+    is not determined."""
+    rate = lambda q: -0.5 * (np.sin(20.0 * (q - 0.4)) + 0.5 * (q - 0.4))   # noqa: E731
+    xs = np.linspace(-3.0, 4.0, 70001)
+    signs = np.sign(rate(xs))
+    roots = [brentq(rate, xs[i], xs[i + 1], xtol=1e-15) for i in np.nonzero(signs[:-1] != signs[1:])[0]]
+    relaxing = [r for r in roots if np.cos(20.0 * (r - 0.4)) * 20.0 + 0.5 > 0]
+    assert sum(0.0 <= r <= 2.0 for r in relaxing) == 7
+    (folder := tmp_path / "w").mkdir()
+    (folder / "wavy.toml").write_text(WAVY_LAW)
+    path = folder / "m.toml"
+    path.write_text(f'[model]\nname = "hoffmann_wavy"\nmechanics = "{MODELS / "hoffmann.toml"}"\n'
+                    'friction = "wavy.toml"\n')
+    model = modelgen.load_model(path)
+    chosen = min(relaxing, key=lambda r: abs(r - 1.0127))
+    assert chosen == pytest.approx(1.0127494, abs=1e-6)
+    for backend in ("reference", "numpy", "c"):
+        ev = model.evaluator(backend)
+        assert ev.equilibrium({})["q"] == pytest.approx([chosen], rel=1e-11), backend
+        assert ev.max_real({}) == pytest.approx([_wavy_max_real(chosen)], abs=1e-9), backend
+    named = [r["states"]["q"] for r in model.symbolic.steady_alternatives]
+    assert len(named) >= 2 and named[0] == pytest.approx(chosen, rel=1e-11)
+    assert all(0.0 <= q <= 2.0 and min(abs(q - r) for r in relaxing) < 1e-9 for q in named)
+    assert "P(stable) is not determined" in model.symbolic.steady_ambiguity

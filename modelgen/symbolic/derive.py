@@ -511,7 +511,7 @@ class _Derivation:
         equation_keys = [self.where.of(u) for u in mad]
         solution, chain, self.notes, extra, self.polynomial, gauges, self.alternatives = _solve_equilibrium(
             self.equations, list(mad), self.defaults, self.conditions, to_eq, self.spec, self.coords,
-            _contact_coords(self.contact, self.coords, self.velocities), equation_keys, self.rigid, self.relaxes)
+            _contact_coords(self.contact, self.coords, self.velocities), equation_keys, self.rigid, self.physical)
         self.residual = sp.Matrix(self.equations).subs(to_eq)
         for unknown, row in gauges:  # Newton's residual: the equation that fell away fixes the gauge
             self.residual[row, 0] = to_eq[unknown]
@@ -531,7 +531,7 @@ class _Derivation:
             self.guess, self.steady_defaults = _default_guess(
                 self.spec, self.where, self.residual, self.eq_syms, self.at_defaults,
                 len(self.coords) + len(self.algebraic), frictionless, self.fstates,
-                lambda root: self.relaxes({back[s]: v for s, v in root.items()}))
+                lambda root: self.physical({back[s]: v for s, v in root.items()}))
             self.alternatives = self._newton_alternatives(back)
         self.validity = self.conditions + extra
 
@@ -550,9 +550,28 @@ class _Derivation:
 
         roots = relaxing_roots(self.residual, self.eq_syms, self.at_defaults, self.steady_defaults,
                                len(self.coords) + len(self.algebraic),
-                               lambda root: self.relaxes({back[s]: v for s, v in root.items()}), valid)
+                               lambda root: self.physical({back[s]: v for s, v in root.items()}), valid)
         self.chosen = "the one Newton reaches at the defaults from the model's start"
         return [{back[s]: v for s, v in root.items()} for root in roots] if len(roots) > 1 else []
+
+    def physical(self, values: dict) -> bool:
+        """Whether a steady state ``values`` (MAD symbol -> value at the defaults) is one a brake
+        can slide at: the law relaxes there (:meth:`relaxes`) and its coefficient of friction lies
+        within the law's range (``[fit] ranges coefficient``, else [0, 2]; True where it is not a
+        number). Newton's start without a closed form is such a root when there is one:
+        ``-kr*(sin(wn*(q - cc)) + 0.5*(q - cc)*v_r)`` (``wn = 20, cc = 0.4``) went from the
+        linearisation at zero to the relaxing root q = -0.5186 and was refused at load for its
+        negative coefficient while q = 1.0128 (and others in [0, 2]) relax too."""
+        from .spec import COEFFICIENT_KEY, COEFFICIENT_RANGE
+
+        if not self.relaxes(values):
+            return False
+        value = _number(self.coefficient.subs(self.at_rest),
+                        {**self.at_defaults, **{k: sp.Float(v) for k, v in values.items()}})
+        if value is None or _bad(value):
+            return True
+        lo, hi = self.law.fit.ranges.get(COEFFICIENT_KEY, COEFFICIENT_RANGE)
+        return bool(lo <= value.real <= hi)
 
     def relaxes(self, values: dict) -> bool:
         """Whether the friction law's own dynamics relax at a steady state ``values`` (MAD
