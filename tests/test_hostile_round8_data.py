@@ -59,7 +59,7 @@ def _info(capsys, path, *extra):
 
 # --- a time column in minutes under brakings of 60 s and more --------------------------------------
 
-@pytest.mark.parametrize("rate", [100.0, 50.0, 1000.0])
+@pytest.mark.parametrize("rate", [100.0, 50.0, pytest.param(1000.0, marks=pytest.mark.slow)])
 def test_minutes_under_long_brakings_are_noted_from_the_sampling_step(tmp_path, capsys, rate):
     """Brakings of 70 s at 100 Hz (50 Hz, 1 kHz) with the time in minutes read as 1.17 s at
     6 kHz (3 kHz, 60 kHz): long enough for the note on phases under 1 s to stay silent, so

@@ -30,7 +30,8 @@ def _ar1(rng, n, rho, sigma):
     return e
 
 
-@pytest.mark.parametrize("noise", [None, {"outputs": 2}], ids=["scores", "noise-autocovariance"])
+@pytest.mark.parametrize("noise", [None, pytest.param({"outputs": 2}, marks=pytest.mark.slow)],
+                         ids=["scores", "noise-autocovariance"])
 def test_sandwich_matches_monte_carlo_for_correlated_heteroscedastic_outputs(noise):
     """Two outputs per sample with noise levels 1 and 5 (correlated between outputs) and
     AR(1) errors in time (rho 0.8): the sandwich's standard errors match the spread of
@@ -116,6 +117,7 @@ def test_generator_heals_theta_in_pauses():
     assert abs(theta[1][0] - steady) > 0.01 * steady
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("strategy", ["output-error", "output-error-trend1"])
 def test_ratestate_output_error_is_calibrated_at_the_law_defaults(strategy):
     """Rate-and-state at its file's defaults (D_c = 0.5 m) on velocity steps, theta carried

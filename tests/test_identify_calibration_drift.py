@@ -69,6 +69,7 @@ def test_a_drifting_sensor_slope_is_not_put_into_the_law():
     assert np.all(np.abs(moved["output-error-trend1"]) < 0.01), moved
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("strategy, calibrated", [("output-error-trend1", True), ("output-error", False)])
 def test_ostermeyer_output_error_under_sensor_drift_covers_the_truth_as_measured(strategy, calibrated):
     """A small simulation-based calibration against a known truth: 3 procedures of 4

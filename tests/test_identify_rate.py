@@ -50,6 +50,7 @@ def test_signals_average_blocks_of_fast_samples(tmp_path):
     assert Signals(slow[0]).app is slow[0]
 
 
+@pytest.mark.slow
 def test_twenty_kilohertz_stops_are_fitted_as_well_as_at_100_hz(tmp_path):
     """The same three 5-s stops (seed 0) at 20 kHz: none is rejected for the TV smoothing's
     bias, all are ``ok`` (at 100 Hz one is), and where both rates are ``ok`` the parameters

@@ -89,6 +89,7 @@ def fits():
     return ours, _scipy_fit(t, v, mu)
 
 
+@pytest.mark.slow
 def test_real_record_is_identifiable_at_its_scale(fits):
     ours, _ = fits
     assert ours.status == "ok", ours.reason
@@ -96,6 +97,7 @@ def test_real_record_is_identifiable_at_its_scale(fits):
     assert ours.params["b"] < 0          # velocity strengthening beyond a: b of either sign
 
 
+@pytest.mark.slow
 def test_agrees_with_independent_scipy_fit(fits):
     ours, (theirs, their_se) = fits
     names = list(ours.params)
@@ -108,6 +110,7 @@ def test_agrees_with_independent_scipy_fit(fits):
         assert abs(ours.params[p] - theirs[p]) <= 0.05 * combined, (p, ours.params[p], theirs[p])
 
 
+@pytest.mark.slow
 def test_default_scale_is_reported_not_invented(fits):
     """At the law file's v_0 = 1 m/s the fit says which parameters the data do not determine
     (never an ok with wrong values): from D_c = 0.5 m it did not move off the flat start (not

@@ -17,6 +17,7 @@ def _items():
             FigureItem("c.png", "C", "", _Drawing(F.nominal_comparison, {"x": nominal, "y": lower}))]
 
 
+@pytest.mark.slow
 def test_pool_draws_the_same_png_bytes_as_this_process(monkeypatch, tmp_path):
     monkeypatch.setenv("MODELGEN_CACHE_DIR", str(tmp_path))   # an empty figure cache: drawn by the workers
     here = draw(_items())

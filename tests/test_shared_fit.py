@@ -43,6 +43,7 @@ def test_the_joint_pass_starts_from_the_first_pass_without_refitting(procedure, 
     assert all(f.diagnostics["se_shared_D_c"] > 0 for f in ok)
 
 
+@pytest.mark.slow
 def test_over_an_executor_the_joint_fit_is_the_same(procedure):
     _, law, apps, _ = procedure
     here = fit_procedure(apps, law)
