@@ -96,7 +96,7 @@ def plot_procedure(procedure, out, bins: int = 4000) -> Path:
     series = {"mu": [], "temperature": [], "power": []}
     x_parts, failed, trimmed = [], [], []
     offset = 0
-    for app in procedure.applications(analysed=False):
+    for summary, app in zip(procedure.index, procedure.applications(analysed=False)):
         data = {"mu": app.mu, "temperature": app.temperature, "power": app.power}
         for name, values in data.items():
             starts, lo, hi, mean = _envelope(values, width)
@@ -104,11 +104,10 @@ def plot_procedure(procedure, out, bins: int = 4000) -> Path:
         x_parts.append(offset + starts)
         if app.status != "ok":
             failed.append((offset, offset + app.n_samples))
-        before, after = app.decisions.get("trimmed_before") or 0, app.decisions.get("trimmed_after") or 0
-        if before:
-            trimmed.append((offset, offset + before))
-        if after:
-            trimmed.append((offset + app.n_samples - after, offset + app.n_samples))
+        # the file's rows are drawn: the spans are positions among them (trimmed_before/after
+        # count the rows without the dropped duplicates, which shifted the shading by them)
+        if summary.preparation is not None:
+            trimmed.extend((offset + a, offset + b) for a, b in summary.preparation.not_analysed_rows())
         offset += app.n_samples
     x = np.concatenate(x_parts) if x_parts else np.zeros(0)
 

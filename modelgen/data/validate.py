@@ -113,6 +113,18 @@ class Preparation:
         """Rows dropped as exact duplicates of the row before them (:func:`duplicate_rows`)."""
         return int(self.duplicates.size)
 
+    def not_analysed_rows(self) -> list[tuple[int, int]]:
+        """The spans ``[a, b)`` of the application's rows outside its analysed phase, as
+        positions among the rows of the file (the rows dropped as exact duplicates counted):
+        ``start``/``stop`` count the rows without them. A dropped copy lies in the span of the
+        row it repeats (a copy of the last analysed row in neither), so that in time the spans
+        are those of the file without the copies."""
+        kept = np.delete(np.arange(self.n_rows, dtype=np.int64), self.duplicates)
+        first = int(kept[self.start]) if self.start < kept.size else self.n_rows
+        after = int(kept[self.stop]) if self.stop < kept.size else self.n_rows
+        after = max(after, first)
+        return [(a, b) for a, b in ((0, first), (after, self.n_rows)) if b > a]
+
     @property
     def n_rows_inserted(self) -> int:
         return int(self.inserted_count.sum()) if self.inserted_count.size else 0
