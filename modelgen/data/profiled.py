@@ -113,8 +113,10 @@ class ProfiledProcedure(Procedure):
         self.file_counts: dict = {}
         self._empty: set = set()
         self.index = []
+        # the unit notes name the export's column the profile maps (a derived speed has none)
+        names = {n: c.column for n, c in self.profile.columns.items() if n in SIGNALS and c.column}
         for app_id, arrays, lines, source, meta, absent in self._pieces(record=True):
-            summary = _summarise(app_id, arrays, lines, self.options, absent)
+            summary = _summarise(app_id, arrays, lines, self.options, absent, names)
             summary.source, summary.metadata = source, meta
             self.index.append(summary)
         self._sha256 = None
