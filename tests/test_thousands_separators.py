@@ -170,3 +170,16 @@ def test_a_reading_profile_reads_them_too(tmp_path):
     assert app.status == "ok", app.reason
     for name in SIGNALS:
         assert np.array_equal(getattr(app, name), plain[name]), name
+
+
+def test_text_after_a_grouped_field_is_named_by_its_own_row(tmp_path):
+    """Other text below a field read with its grouping: the message named the grouped field
+    ('row 6 holds '1,050.5'', a number the reader reads), not the text that stopped it."""
+    lines = ["time,application,mu,temperature,normal_force,velocity"]
+    for i in range(300):
+        force = '"1,050.5"' if i == 5 else ("abc" if i == 200 else "150")
+        lines.append(f"{i * 0.01:.2f},1,0.4,100,{force},2")
+    path = tmp_path / "mixed.csv"
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(DataFileError, match=r"column 'normal_force' is not numeric: row 201 holds 'abc'$"):
+        open_procedure(path)

@@ -676,15 +676,20 @@ def _text_stamp_type(pf, col: str):
     return None
 
 
-def _text_numbers(column) -> np.ndarray:
-    """A text column of numbers (checked by :func:`_first_text`) as float64; an empty field
-    is a missing value, as in CSV."""
-    import pyarrow as pa
-    import pyarrow.compute as pc
+class _TextNumbers:
+    """A Parquet text column of numbers (checked by :func:`_check_parquet_types`) as float64,
+    read as a CSV column with a decimal point is (:func:`_grouped_numbers`): an empty field is
+    a missing value, a number with an unambiguous thousands separator (``1,234.5``,
+    ``1 234.5``, ``1'234.5``) is read without it; the batches are counted so that a message
+    names the file's row."""
 
-    trimmed = pc.utf8_trim_whitespace(column.cast(pa.string()))
-    trimmed = pc.if_else(pc.equal(trimmed, ""), pa.scalar(None, pa.string()), trimmed)
-    return _numeric(pc.cast(trimmed, pa.float64()))
+    def __init__(self, column: str, path: Path):
+        self.column, self.path, self.row0 = column, path, 0
+
+    def __call__(self, column) -> np.ndarray:
+        out = _grouped_numbers(column, ".", self.column, self.path, self.row0)
+        self.row0 += len(column)
+        return out
 
 
 def _check_parquet_types(pf, mapping: dict[str, str], path: Path, absent=()) -> None:
@@ -711,7 +716,8 @@ def _check_parquet_types(pf, mapping: dict[str, str], path: Path, absent=()) -> 
         if text:
             row0 = 0
             for batch in pf.iter_batches(batch_size=BATCH_ROWS, columns=[col]):
-                _first_text(batch.column(0), path, col, row0)
+                # thousands separators read where unambiguous, anything else named (as in CSV)
+                _grouped_numbers(_plain(batch.column(0)), ".", col, path, row0)
                 row0 += batch.num_rows
             continue        # numbers as text (an object column pandas wrote as strings): read as in CSV
         raise DataFileError(f"column {col!r} is not numeric (type {typ})", source=str(path))
@@ -719,7 +725,7 @@ def _check_parquet_types(pf, mapping: dict[str, str], path: Path, absent=()) -> 
 
 def _parquet_readers(pf, schema, mapping: dict[str, str], path: Path, absent=()) -> dict:
     """signal -> the function that turns one Parquet batch column into float64 (n,):
-    numbers as they are, text as numbers (:func:`_text_numbers`), time stamps (or ISO 8601
+    numbers as they are, text as numbers (:class:`_TextNumbers`), time stamps (or ISO 8601
     text) as seconds since the first, a float32 time checked for its resolution."""
     import pyarrow as pa
 
@@ -731,13 +737,14 @@ def _parquet_readers(pf, schema, mapping: dict[str, str], path: Path, absent=())
         if pa.types.is_dictionary(typ):
             typ = typ.value_type
         text = pa.types.is_string(typ) or pa.types.is_large_string(typ)
-        readers[name] = _text_numbers if text else _all_missing if pa.types.is_null(typ) else _numeric
+        readers[name] = (_TextNumbers(mapping[name], path) if text else _all_missing if pa.types.is_null(typ)
+                         else _numeric)
     time = schema.field(mapping["time"]).type
     if _is_temporal(time):
         readers["time"] = _Seconds()
     elif str(time) in ("float", "halffloat"):
         readers["time"] = _ShortFloatTime(mapping["time"], path)
-    elif readers["time"] is _text_numbers and _text_stamp_type(pf, mapping["time"]) is not None:
+    elif isinstance(readers["time"], _TextNumbers) and _text_stamp_type(pf, mapping["time"]) is not None:
         readers["time"] = _CommaStamps(_text_stamp_type(pf, mapping["time"]), mapping["time"], path)
     return readers
 
@@ -1135,7 +1142,8 @@ def _grouped_numbers(column, decimal: str, col: str, path: Path, row0: int) -> n
             if isinstance(value, str):
                 raise DataFileError(f"column {col!r} is not numeric: row {row0 + int(k) + 1} holds {shown}{value}",
                                     source=str(path))
-            _first_text(column.cast(pa.string()), path, col, row0, decimal)
+            # the first field read neither way is named (a grouped field before it was read)
+            _first_text(column.cast(pa.string()).slice(int(k), 1), path, col, row0 + int(k), decimal)
         out[k] = value
     return out
 
