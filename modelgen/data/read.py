@@ -1264,7 +1264,7 @@ def iter_runs(path: Path, fmt: str, mapping: dict[str, str], owned: bool = True,
     current, start, last = None, 1, 0
     seen: set[int] = set()
     row0 = 0
-    for batch in batches:
+    for batch in filter(_has_rows, batches):      # a batch of empty rows only holds none
         ids = _ids(batch["application"], row0, path, mapping["application"])
         cuts = np.flatnonzero(ids[1:] != ids[:-1]) + 1
         bounds = [0, *cuts.tolist(), len(ids)]
@@ -1290,6 +1290,11 @@ def iter_runs(path: Path, fmt: str, mapping: dict[str, str], owned: bool = True,
         row0 += len(ids)
     if current is not None:
         yield current, _concat(pending, owned), start
+
+
+def _has_rows(batch: dict) -> bool:
+    """Whether a batch holds a row (one whose rows were all empty, ``,,,,,``, dropped, holds none)."""
+    return len(batch["time"]) > 0
 
 
 def _concat(parts: list[dict], owned: bool = True) -> dict:
