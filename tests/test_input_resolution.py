@@ -73,3 +73,81 @@ def test_the_peers_one_second_record_is_not_ok(monkeypatch):
     for fit in _peer_fits(1, bench._fit_api):
         assert fit["status"] == "ok"
         assert max(abs(z) for z in _z(fit).values()) > 5.0
+
+
+def test_the_shared_shift_is_the_shared_block_of_the_joint_gauss_newton_step():
+    """shared_shift against the least squares of the assembled block-arrow Jacobian (the shared
+    columns of every application side by side, each application's local columns its own)."""
+    rng = np.random.default_rng(3)
+    shared_idx, parts, changes, rows = [1, 3], {}, {}, []
+    for i, m in enumerate((30, 25, 40)):
+        J = rng.standard_normal((m, 5))
+        parts[i] = (rng.standard_normal(m), J)
+        changes[i] = {"cubic": rng.standard_normal(m)}
+        rows.append(J)
+    n_local = [J.shape[1] - len(shared_idx) for J in rows]
+    big = np.zeros((sum(J.shape[0] for J in rows), len(shared_idx) + sum(n_local)))
+    r0, c0 = 0, len(shared_idx)
+    for J, nl in zip(rows, n_local):
+        big[r0:r0 + J.shape[0], :len(shared_idx)] = J[:, shared_idx]
+        big[r0:r0 + J.shape[0], c0:c0 + nl] = J[:, [c for c in range(5) if c not in shared_idx]]
+        r0, c0 = r0 + J.shape[0], c0 + nl
+    dr = np.concatenate([changes[i]["cubic"] for i in parts])
+    expected = np.abs(np.linalg.lstsq(big, dr, rcond=None)[0][:len(shared_idx)])
+    se = np.array([0.5, 2.0])
+    got = input_resolution.shared_shift(parts, changes, shared_idx, se)["cubic"]
+    assert np.allclose(got, expected / se, rtol=1e-10)
+
+
+def _shared_ratestate():
+    from modelgen import load_model
+    from modelgen.identify.fit import prepare
+
+    law = prepare(load_model("hoffmann_ratestate").law)
+    return type(law)(**{**law.__dict__, "shared": ("D_c",)})
+
+
+@pytest.mark.slow
+def test_a_shared_estimate_from_the_peers_one_second_records_is_not_ok(monkeypatch):
+    """Eight of the peer's 1 s records at noise 1e-3, D_c shared: each application's own check
+    passes (shifts 0.39-0.85 of its standard errors) but their biases add in the joint fit
+    while its standard error falls (D_c 10.18, se 0.30): the cubic moves the shared D_c by 1.30
+    joint standard errors. Before: 8/8 ``ok`` with that D_c and no word."""
+    from modelgen.data import Application
+    from modelgen.identify import shared as shared_fit
+    from modelgen.identify.fit import fit_procedure
+
+    t = np.arange(0.0, 40.5, 1.0)
+    mu, v = np.array(PEER["reference"]["mu"]), np.array(PEER["reference"]["v"])
+    rng = np.random.default_rng(0)
+    apps = [Application(id=i, time=t, mu=mu + 1e-3 * rng.standard_normal(t.size), temperature=np.full(t.size, 25.0),
+                        normal_force=np.full(t.size, 200.0), velocity=v, rate_hz=1.0) for i in range(1, 9)]
+    law = _shared_ratestate()
+    fits = fit_procedure(apps, law)
+    assert all(f.diagnostics["input_shift_se"] < 1.0 for f in fits)       # each alone passes
+    for f in fits:
+        assert f.status == "non-identifiable", f.status
+        assert f.reason.startswith("joint fit of the shared parameters: inputs not resolved by the sampling: "
+                                   "with the inputs' monotone cubic"), f.reason
+        assert "shared D_c by 1.3" in f.reason and "sample faster" in f.reason
+        assert 1.2 < f.diagnostics["input_shift_se_shared"] < 1.4
+        assert all(np.isnan(f.params[p]) for p in TRUTH)
+    monkeypatch.setattr(shared_fit, "_inputs_not_resolved", lambda *args: None)
+    before = fit_procedure(apps, law)
+    assert all(f.status == "ok" for f in before) and len({f.params["D_c"] for f in before}) == 1
+
+
+@pytest.mark.slow
+def test_dense_velocity_steps_keep_their_shared_estimate():
+    """Rate-and-state velocity steps at the generator's 100 Hz (tests/test_shared_fit.py's
+    procedure): the jumps' ramps move the shared D_c by far less than its joint standard error."""
+    from lawdata import law_procedure
+
+    from modelgen.identify.fit import fit_procedure
+
+    apps, truth = law_procedure("hoffmann_ratestate", "steps", n_apps=4, seed=13, duration=10.0,
+                                speeds=(0.3, 0.6, 1.0, 1.6, 2.5), fixed=("v_0", "D_c"))
+    fits = fit_procedure(apps, _shared_ratestate())
+    assert all(f.status == "ok" for f in fits)
+    assert all(0.0 <= f.diagnostics["input_shift_se_shared"] < 0.1 for f in fits)
+    assert abs(fits[0].params["D_c"] / truth["D_c"][0] - 1) < 0.05

@@ -33,7 +33,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["monotone_cubic", "refined_inputs", "input_shift", "SUBDIVIDE", "INPUT_SHIFT_SE", "RECONSTRUCTIONS"]
+__all__ = ["monotone_cubic", "refined_inputs", "residual_changes", "input_shift", "shared_shift",
+           "SUBDIVIDE", "INPUT_SHIFT_SE", "RECONSTRUCTIONS"]
 
 #: sub-intervals per grid interval on which the two reconstructions are compared
 SUBDIVIDE = 4
@@ -148,12 +149,12 @@ def refined_inputs(steps: np.ndarray, U: np.ndarray, m: int = SUBDIVIDE, dt: flo
     return np.diff(tf), linear, cubic, ramp, node
 
 
-def input_shift(est, se: np.ndarray) -> dict | None:
-    """Per reconstruction of the inputs between the nodes (``"cubic"``: the monotone cubic;
-    ``"ramp"``: each jump a ramp over its sample interval), the Gauss–Newton shift ``J⁺ Δr``
-    of each fitted parameter in standard errors ``se`` (k, solver coordinates) of an
-    output-error fit ``est`` against the fit's own (linear, a jump a step; module doc). None
-    where no reconstruction differs from the fit's (no input bends between nodes or jumps)."""
+def residual_changes(est) -> dict | None:
+    """Per reconstruction of the inputs between the nodes (``"cubic"``, ``"ramp"``; module
+    doc) the change ``Δr`` of the residual vector of the output-error fit ``est`` at its
+    solution (the window means, the outputs' weights, as the fit compares) when the fitted law
+    is driven by that reconstruction instead of the fit's own. None where no reconstruction
+    differs from the fit's or none is finite."""
     import casadi as ca
 
     n = est.nodes_.size
@@ -167,10 +168,8 @@ def input_shift(est, se: np.ndarray) -> dict | None:
     others = {name: u for name, u in (("cubic", cubic), ("ramp", ramp)) if np.any(np.abs(u - linear) > 1e-12 * scale)}
     if not others:
         return None
-    k = se.size
-    p = est.transform_.full(est.solution_.theta[:k])
+    p = est.transform_.full(est.solution_.theta[:len(est.transform_.names)])
     simulate = est.casadi_.simulate_function(sub.size + 1, True, max(1, -(-est.substeps // SUBDIVIDE)))
-    J = np.asarray(est.solution_.J, dtype=np.float64)
 
     def outputs(u):
         with np.errstate(all="ignore"):
@@ -186,8 +185,53 @@ def input_shift(est, se: np.ndarray) -> dict | None:
             A, M = est.G_
             dH = np.asarray(ca.mtimes(ca.DM(np.where(np.asarray(M.full()) != 0, dH, 0.0)), A).full())
         dr = (est.W_ * dH).ravel(order="F")
-        if not (np.all(np.isfinite(dr)) and np.all(np.isfinite(J))):
-            continue
+        if np.all(np.isfinite(dr)):
+            out[name] = dr
+    return out or None
+
+
+def input_shift(est, se: np.ndarray) -> dict | None:
+    """Per reconstruction of the inputs between the nodes (``"cubic"``: the monotone cubic;
+    ``"ramp"``: each jump a ramp over its sample interval), the Gauss–Newton shift ``J⁺ Δr``
+    of each fitted parameter in standard errors ``se`` (k, solver coordinates) of an
+    output-error fit ``est`` against the fit's own (linear, a jump a step; module doc). None
+    where no reconstruction differs from the fit's (no input bends between nodes or jumps)."""
+    changes = residual_changes(est)
+    J = np.asarray(est.solution_.J, dtype=np.float64)
+    if changes is None or not np.all(np.isfinite(J)):
+        return None
+    k = se.size
+    out = {}
+    for name, dr in changes.items():
         with np.errstate(divide="ignore", invalid="ignore"):
             out[name] = np.abs(np.linalg.lstsq(J, dr, rcond=None)[0][:k]) / se
     return out or None
+
+
+def shared_shift(parts: dict, changes: dict, shared_idx: list, se: np.ndarray) -> dict | None:
+    """The joint fit's counterpart of :func:`input_shift`: per reconstruction, the shift of the
+    shared parameters (k_s,) in their joint standard errors ``se`` from the applications'
+    stacked residual changes. ``parts``: application -> (r_i, J_i) at the joint solution
+    (shared columns in the joint coordinates); ``changes``: application -> the dict of
+    :func:`residual_changes` (None: no change). The Gauss–Newton step of the block-arrow
+    problem, the local unknowns profiled out: ``δ_s = (Σ J̃_iᵀJ̃_i)⁻¹ Σ J̃_iᵀ Δr_i`` with
+    ``J̃_i = J_s − J_l J_l⁺ J_s`` — the shift of every application's bias added, against a
+    standard error that falls with their number."""
+    names = sorted({name for c in changes.values() if c for name in c})
+    if not names:
+        return None
+    k = len(shared_idx)
+    S = np.zeros((k, k))
+    g = {name: np.zeros(k) for name in names}
+    for i, (_, J) in parts.items():
+        J = np.asarray(J, dtype=np.float64)
+        others = [c for c in range(J.shape[1]) if c not in shared_idx]
+        Js, Jl = J[:, shared_idx], J[:, others]
+        Jt = Js - Jl @ (np.linalg.pinv(Jl) @ Js) if others else Js
+        S += Jt.T @ Jt
+        for name in names:
+            dr = (changes.get(i) or {}).get(name)
+            if dr is not None:
+                g[name] += Jt.T @ dr
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return {name: np.abs(np.linalg.lstsq(S, g[name], rcond=None)[0]) / se for name in names}

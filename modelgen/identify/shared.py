@@ -58,7 +58,53 @@ def fit_shared(law, ests: list, max_iter: int = 20) -> None:
         thetas[i][shared_idx] = a * shared + b
 
     thetas, parts = _JointProblem(usable, shared_idx, thetas, maps).solve(shared, max_iter)
-    _records(usable, thetas, parts, shared_idx, law, maps)
+    cov_shared = _records(usable, thetas, parts, shared_idx, law, maps)
+    _inputs_not_resolved(usable, in_common(parts, shared_idx, maps), shared_idx, law, cov_shared)
+
+
+def _inputs_not_resolved(ests: dict, parts: dict, shared_idx: list, law, cov_shared: np.ndarray) -> None:
+    """The joint estimate's check that the sampling resolves the inputs (the per-application
+    one, :meth:`.least_squares.OutputError._inputs_not_resolved`, for the shared parameters):
+    every application's fitted law at the joint values driven by the inputs' other
+    reconstructions between the samples (:func:`.input_resolution.residual_changes`), the
+    stacked residual changes mapped to the shared parameters (the local unknowns profiled
+    out, :func:`.input_resolution.shared_shift`) and measured in their joint standard errors.
+    Each application's own check does not see this: its bias is a fraction of its own
+    standard error, but the applications' biases add while the joint standard error falls
+    with their number. Diagnostic ``input_shift_se_shared`` (the largest shift). Above
+    :data:`.input_resolution.INPUT_SHIFT_SE` the shared values are not the data's: every
+    ``ok`` application of the joint fit ``non-identifiable``, its fitted parameters NaN, with
+    the reason naming the shared parameter."""
+    from . import input_resolution
+    from .least_squares import FLAG_UNRESOLVED
+
+    checked = {i: e for i, e in ests.items() if getattr(e, "check_inputs", False) and hasattr(e, "casadi_")}
+    if not FLAG_UNRESOLVED or not checked:
+        return
+    changes = {i: input_resolution.residual_changes(e) for i, e in checked.items()}
+    se = np.sqrt(np.abs(np.diag(cov_shared)))
+    shifts = input_resolution.shared_shift({i: parts[i] for i in checked}, changes, shared_idx, se)
+    if shifts is None:
+        return
+    kind, shift = max(shifts.items(), key=lambda item: float(np.max(np.nan_to_num(item[1], nan=np.inf))))
+    worst = int(np.argmax(np.nan_to_num(shift, nan=np.inf)))
+    size = float(shift[worst])
+    for est in ests.values():
+        est.diagnostics_["input_shift_se_shared"] = size
+    if not size > input_resolution.INPUT_SHIFT_SE:
+        return
+    note = (f"joint fit of the shared parameters: inputs not resolved by the sampling: "
+            f"{input_resolution.RECONSTRUCTIONS[kind]} the fitted law moves the shared {law.shared[worst]} by "
+            f"{size:.3g} of its joint standard errors (> {input_resolution.INPUT_SHIFT_SE:g}) over the "
+            f"{len(checked)} applications: the law responds within a sampling interval to how the inputs go "
+            "between the samples, which the samples do not show, so the shared value and its standard error "
+            "do not hold; sample faster")
+    for est in ests.values():
+        if est.status_ != "ok":
+            continue
+        est._blank_fitted()
+        est.status_ = "non-identifiable"
+        est.reason_ = note
 
 
 def _common_coordinates(ests: dict, shared_idx: list) -> dict:
@@ -203,9 +249,9 @@ def shared_covariance(ests: dict, parts: dict, shared_idx: list, rcond: float = 
     return cov
 
 
-def _records(ests, thetas, parts, shared_idx, law, maps) -> None:
+def _records(ests, thetas, parts, shared_idx, law, maps) -> np.ndarray:
     """The joint solution written into each application's estimator (parameters, bands,
-    diagnostics ``shared`` and ``se_shared_<p>``); ``cov_shared`` is of the joint coordinates
+    diagnostics ``shared`` and ``se_shared_<p>``) -> ``cov_shared``, of the joint coordinates
     (:func:`_common_coordinates`), each application's own ones ``a`` times theirs."""
     cov_shared = shared_covariance(ests, in_common(parts, shared_idx, maps), shared_idx,
                                    ests[next(iter(ests))].options.rcond)
@@ -234,6 +280,7 @@ def _records(ests, thetas, parts, shared_idx, law, maps) -> None:
             est.diagnostics_[f"se_shared_{name}"] = float(np.sqrt(abs(cov_shared[j, j])) * abs(factor[j]))
         if est.status_ == "ok":
             _joint_covariance(est, theta, parts[i], shared_idx, cov_shared * a[:, None] * a[None, :])
+    return cov_shared
 
 
 def _joint_covariance(est, theta: np.ndarray, part: tuple, shared_idx: list, cov_shared: np.ndarray) -> None:
