@@ -110,7 +110,7 @@ def _shared_ratestate():
 @pytest.mark.slow
 def test_a_shared_estimate_from_the_peers_one_second_records_is_not_ok(monkeypatch):
     """Eight of the peer's 1 s records at noise 1e-3, D_c shared: each application's own check
-    passes (shifts 0.39-0.85 of its standard errors) but their biases add in the joint fit
+    passes (shifts 0.40-0.85 of its standard errors) but their biases add in the joint fit
     while its standard error falls (D_c 10.18, se 0.30): the cubic moves the shared D_c by 1.30
     joint standard errors. Before: 8/8 ``ok`` with that D_c and no word."""
     from modelgen.data import Application

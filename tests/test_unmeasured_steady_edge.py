@@ -208,3 +208,62 @@ def test_the_tail_law_at_low_noise_is_not_ok_at_its_jump_bias(tmp_path, monkeypa
     assert now.reason_.startswith("inputs not resolved by the sampling: with each jump of an input a ramp")
     assert now.diagnostics_["input_shift_se"] > 8.0
     assert all(np.isnan(now.params_[n]) for n in FREE)
+
+
+@pytest.mark.slow
+def test_the_tail_law_fit_whose_misfit_is_a_jumps_path_is_not_ok(tmp_path, monkeypatch):
+    """Application 2 at COF noise 1e-4 (speed jumps of 0.8 m/s, 1 -> 0.2 -> 1 -> 0.2): ``ok``
+    at a = 2.062 ± 0.089 with a cost of 59.8 (applications 1 and 3: 0.07, 0.31) and standard
+    errors ~10x the others'. Not a wrong start: started from the truth or from the optimum
+    below, modelgen's fit returns to the same point, and its own cost at the truth is 341. The
+    independent fit (scipy, the speed linear between samples) reaches the noise level (residual
+    RMS 1.02e-4) at a = 1.996 ± 0.0095 from every start; modelgen's estimate leaves it 12x the
+    squared residual. Each jump sweeps z2 v past the state, where the rate is steep in the
+    speed, and the state then sticks on the law's flat tail (rate ~0.05 1/s), so the step at the
+    half sample leaves an offset of z for seconds: a structured misfit, which inflated the
+    standard errors the input check measured in (0.85). The ramp explains 92 % of it (cost
+    59.8 -> 4.7 in one step); in the standard errors of that fit the shift is 3.05: not ``ok``."""
+    from scipy.optimize import least_squares as scipy_least_squares
+
+    from modelgen.identify import input_resolution
+
+    app = _applications(1e-4)[1]
+    t, v, mu = app.time, np.asarray(app.velocity), np.asarray(app.mu)
+    truth = np.array([TRUTH[n] for n in FREE])
+
+    def residual(p):
+        return _own_simulation(p, t, v, sub=4)[0] - mu
+
+    own = [scipy_least_squares(residual, start, method="lm", xtol=1e-12, ftol=1e-14).x
+           for start in (truth * 1.01, np.array([0.3, 2.0, 1.2]), np.array([0.28, 3.0, 6.0]))]
+    assert np.allclose(own, own[0], rtol=1e-5)
+    ssr = residual(own[0]) @ residual(own[0])
+    assert 0.8e-4 < np.sqrt(ssr / (t.size - 3)) < 1.2e-4          # the noise level: the law fits the record
+    monkeypatch.setattr(input_resolution, "INPUT_SHIFT_SE", np.inf)
+    law = _law(tmp_path)
+    before = least_squares.OutputError(law).fit(app)
+    assert before.status_ == "ok"
+    p = np.array([before.params_[n] for n in FREE])
+    assert residual(p) @ residual(p) > 8.0 * ssr                   # far from the law's best fit
+    assert abs(p[1] - own[0][1]) > 0.05
+    monkeypatch.undo()
+    now = least_squares.OutputError(law).fit(app)
+    assert now.status_ == "non-identifiable"
+    assert now.reason_.startswith("inputs not resolved by the sampling: with each jump of an input a ramp")
+    assert 2.0 < now.diagnostics_["input_shift_se"] < 5.0
+    assert all(np.isnan(now.params_[n]) for n in FREE)
+
+
+def test_explained_misfit_is_the_root_of_the_cost_ratio():
+    """One Gauss-Newton step: a change that removes half the residual's part outside the
+    Jacobian's columns halves its norm (factor 2 in the cost's root); one adding to it is 1."""
+    from modelgen.identify import input_resolution
+
+    rng = np.random.default_rng(2)
+    J = rng.standard_normal((50, 3))
+    outside = rng.standard_normal(50)
+    outside -= J @ np.linalg.lstsq(J, outside, rcond=None)[0]
+    r = outside + 0.0                                              # at an optimum: r orthogonal to J
+    along = J @ np.array([0.3, -1.0, 2.0])
+    assert input_resolution.explained_misfit(J, r, -0.5 * outside + along) == pytest.approx(2.0, rel=1e-10)
+    assert input_resolution.explained_misfit(J, r, 0.5 * outside) == 1.0

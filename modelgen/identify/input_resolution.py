@@ -21,7 +21,9 @@ tests/test_unmeasured_steady_edge.py, whose rate is steep in the speed while the
 passes the state, was ``ok`` at a 10 standard errors off for that alone). Each difference of
 the predictions, compared as the fit compares its residual (the window means, the outputs'
 weights), is mapped to the parameters by the fit's Jacobian (one Gauss–Newton step,
-``δ = J⁺ Δr``) and measured in the fit's standard errors. Where it exceeds
+``δ = J⁺ Δr``) and measured in the fit's standard errors, or in the smaller ones of the fit
+with the other reconstruction where that explains part of the misfit (:func:`explained_misfit`:
+a misfit the inputs' path makes inflates the fit's own). Where it exceeds
 :data:`INPUT_SHIFT_SE` for some parameter the inputs' path between the samples decides the
 estimate by more than its standard error says, and the fit is not ``ok``
 (:meth:`.least_squares.OutputError._inputs_not_resolved`). Steps, holds and ramps sampled
@@ -33,7 +35,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["monotone_cubic", "refined_inputs", "residual_changes", "input_shift", "shared_shift",
+__all__ = ["monotone_cubic", "refined_inputs", "residual_changes", "input_shift", "explained_misfit", "shared_shift",
            "SUBDIVIDE", "INPUT_SHIFT_SE", "RECONSTRUCTIONS"]
 
 #: sub-intervals per grid interval on which the two reconstructions are compared
@@ -201,11 +203,34 @@ def input_shift(est, se: np.ndarray) -> dict | None:
     if changes is None or not np.all(np.isfinite(J)):
         return None
     k = se.size
+    r = np.asarray(est.solution_.r, dtype=np.float64)
     out = {}
     for name, dr in changes.items():
+        step, tight = np.linalg.lstsq(J, dr, rcond=None)[0], 1.0
+        if r.shape == dr.shape and np.all(np.isfinite(r)):
+            tight = explained_misfit(J, r, dr)
         with np.errstate(divide="ignore", invalid="ignore"):
-            out[name] = np.abs(np.linalg.lstsq(J, dr, rcond=None)[0][:k]) / se
+            out[name] = np.abs(step[:k]) / se * tight
     return out or None
+
+
+def explained_misfit(J: np.ndarray, r: np.ndarray, dr: np.ndarray) -> float:
+    """``sqrt(cost / cost')`` where the other reconstruction explains part of the fit's misfit,
+    else 1: ``cost = ½‖r‖²`` the fit's, ``cost' = ½‖(I − J J⁺)(r + Δr)‖²`` after one
+    Gauss–Newton step with the residual changed by ``Δr``. The standard errors scale as the
+    root of the residual's size; where the reconstruction explains the misfit the fit with it
+    has smaller ones, and the shift must be within those too (both reconstructions are as
+    plausible). The tail law of tests/test_unmeasured_steady_edge.py, application 2 at noise
+    1e-4: the state sticks on the law's flat tail after each speed jump, so the jump's path
+    within its sample leaves an offset for seconds; cost 59.8 (the others 0.07-0.31), with
+    the ramp 4.7 (one step): the shift 0.85 of the inflated standard errors is 3.0 of these."""
+    rr = r + dr
+    with np.errstate(all="ignore"):
+        after = float(rr @ rr - rr @ (J @ np.linalg.lstsq(J, rr, rcond=None)[0]))
+        before = float(r @ r)
+    if not (np.isfinite(after) and np.isfinite(before)) or after <= 0.0 or after >= before:
+        return 1.0
+    return float(np.sqrt(before / after))
 
 
 def shared_shift(parts: dict, changes: dict, shared_idx: list, se: np.ndarray) -> dict | None:
