@@ -20,7 +20,7 @@ from modelgen.data import open_procedure, synthesize
 DUPLICATED = (40, 250, 251, 700)
 
 
-def _copy_with(src, dst, duplicated=DUPLICATED, change=None):
+def copy_with(src, dst, duplicated=DUPLICATED, change=None):
     """``src`` with the data rows ``duplicated`` written twice; ``change``: (row, column, delta)
     of a copy whose value differs (the same stamp, another value)."""
     lines = src.read_text().splitlines()
@@ -42,7 +42,7 @@ def files(tmp_path_factory):
     folder = tmp_path_factory.mktemp("dup")
     clean = folder / "clean.csv"
     synthesize(str(clean), n_applications=3, seed=4, duration=6.0)
-    return clean, _copy_with(clean, folder / "dup.csv")
+    return clean, copy_with(clean, folder / "dup.csv")
 
 
 def test_exact_duplicates_are_dropped_counted_and_named(files, capsys):
@@ -100,7 +100,7 @@ def test_the_fits_are_those_of_the_clean_file(files, tmp_path, capsys):
 
 def test_a_repeated_stamp_with_other_values_is_refused_naming_the_row(files, tmp_path, capsys):
     clean, _ = files
-    other = _copy_with(clean, tmp_path / "other.csv", duplicated=(), change=(40, 2, 0.001))
+    other = copy_with(clean, tmp_path / "other.csv", duplicated=(), change=(40, 2, 0.001))
     assert main(["data", "info", str(other), "--json", "--per-application"]) == 0
     apps = json.loads(capsys.readouterr().out)["applications"]
     assert apps[0]["status"] == "failed" and apps[0]["n_duplicates"] == 0
@@ -108,7 +108,7 @@ def test_a_repeated_stamp_with_other_values_is_refused_naming_the_row(files, tmp
     assert [a["status"] for a in apps[1:]] == ["ok", "ok"]
     # an exact copy beside a row with other values at the same stamp is no row written twice
     # (a time column coarser than the sampling): nothing dropped, the stamp refused
-    both = _copy_with(clean, tmp_path / "both.csv", duplicated=(40,), change=(40, 2, 0.001))
+    both = copy_with(clean, tmp_path / "both.csv", duplicated=(40,), change=(40, 2, 0.001))
     assert main(["data", "info", str(both), "--json", "--per-application"]) == 0
     first = json.loads(capsys.readouterr().out)["applications"][0]
     assert first["status"] == "failed" and first["n_duplicates"] == 0

@@ -10,6 +10,7 @@ import pytest
 
 from modelgen.data import open_procedure, synthesize
 from modelgen.data.plot import plot_procedure
+from test_duplicate_rows import copy_with
 
 #: data rows (0-based, of the whole file) written twice: in application 1 two in the rows
 #: trimmed before (10, 11), one analysed (300) and one trimmed after (690); in application 2
@@ -17,23 +18,12 @@ from modelgen.data.plot import plot_procedure
 DUPLICATED = (10, 11, 300, 690, 760)
 
 
-def _copy_with(src, dst, duplicated=DUPLICATED):
-    lines = src.read_text().splitlines()
-    out = [lines[0]]
-    for i, line in enumerate(lines[1:]):
-        out.append(line)
-        if i in duplicated:
-            out.append(line)
-    dst.write_text("\n".join(out) + "\n")
-    return dst
-
-
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
     folder = tmp_path_factory.mktemp("shade")
     clean = folder / "clean.csv"
     synthesize(str(clean), n_applications=3, seed=4, duration=6.0, artefacts="realistic")
-    return clean, _copy_with(clean, folder / "dup.csv")
+    return clean, copy_with(clean, folder / "dup.csv", DUPLICATED)
 
 
 def _grey_spans(path, out, monkeypatch):

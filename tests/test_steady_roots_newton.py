@@ -40,12 +40,17 @@ coefficient = "mu"
 """
 
 
-def _cubic_tanh(folder, text=CUBIC_TANH_LAW):
-    (folder / "cubictanh.toml").write_text(text)
+def _on_hoffmann(folder, name, text):
+    """The Hoffmann brake with the law file ``text`` (its name ``name``) written in ``folder``."""
+    (folder / f"{name}.toml").write_text(text)
     path = folder / "m.toml"
-    path.write_text(f'[model]\nname = "hoffmann_cubictanh"\nmechanics = "{MODELS / "hoffmann.toml"}"\n'
-                    'friction = "cubictanh.toml"\n')
+    path.write_text(f'[model]\nname = "hoffmann_{name}"\nmechanics = "{MODELS / "hoffmann.toml"}"\n'
+                    f'friction = "{name}.toml"\n')
     return modelgen.load_model(path)
+
+
+def _cubic_tanh(folder, text=CUBIC_TANH_LAW):
+    return _on_hoffmann(folder, "cubictanh", text)
 
 
 def _rate(mu, v=1.0, alpha=5.0, mu_b=0.5, d=0.2, e=0.001):
@@ -235,12 +240,7 @@ def test_newton_starts_at_a_root_with_a_physical_coefficient(tmp_path):
     roots = [brentq(rate, xs[i], xs[i + 1], xtol=1e-15) for i in np.nonzero(signs[:-1] != signs[1:])[0]]
     relaxing = [r for r in roots if np.cos(20.0 * (r - 0.4)) * 20.0 + 0.5 > 0]
     assert sum(0.0 <= r <= 2.0 for r in relaxing) == 7
-    (folder := tmp_path / "w").mkdir()
-    (folder / "wavy.toml").write_text(WAVY_LAW)
-    path = folder / "m.toml"
-    path.write_text(f'[model]\nname = "hoffmann_wavy"\nmechanics = "{MODELS / "hoffmann.toml"}"\n'
-                    'friction = "wavy.toml"\n')
-    model = modelgen.load_model(path)
+    model = _on_hoffmann(tmp_path, "wavy", WAVY_LAW)
     chosen = min(relaxing, key=lambda r: abs(r - 1.0127))
     assert chosen == pytest.approx(1.0127494, abs=1e-6)
     for backend in ("reference", "numpy", "c"):
