@@ -109,7 +109,35 @@ def test_a_bad_grouping_and_text_after_a_grouped_field_are_named(tmp_path):
     pq.write_table(pa.table(table), path)
     with pytest.raises(DataFileError, match=r"row 301 holds '1,23,4.5'"):
         open_procedure(path)
-    table["normal_force"][300] = "n/a"              # other text after read grouped fields: that row named
+    table["normal_force"][300] = "abc"              # other text after read grouped fields: that row named
     pq.write_table(pa.table(table), path)
-    with pytest.raises(DataFileError, match=r"column 'normal_force' is not numeric: row 301 holds 'n/a'"):
+    with pytest.raises(DataFileError, match=r"column 'normal_force' is not numeric: row 301 holds 'abc'"):
         open_procedure(path)
+
+
+@pytest.mark.parametrize("marker", ["n/a", "NA", "NULL", "#N/A"])
+def test_a_missing_value_marker_beside_grouped_fields_is_a_missing_value(tmp_path, marker):
+    """A missing-value marker is a missing value in a plain CSV; in a text column that holds
+    grouped numbers (Parquet, or a CSV read as text past its first grouped field) it was refused,
+    'row 301 holds 'n/a''. It reads as the numeric file with that sample missing does."""
+    path = _write(tmp_path / "marker.parquet", text=("normal_force",), sep=",")
+    table = pq.read_table(path).to_pydict()
+    table["normal_force"][300] = marker
+    pq.write_table(pa.table(table), path)
+    numeric = _write(tmp_path / "numeric.parquet")
+    table = pq.read_table(numeric).to_pydict()
+    table["normal_force"][300] = None
+    pq.write_table(pa.table(table), numeric)
+    got, want = _arrays(path), _arrays(numeric)
+    for name in SIGNALS:
+        np.testing.assert_array_equal(got[name], want[name], err_msg=name)
+    csv = tmp_path / "marker.csv"
+    lines = ["time,application,mu,temperature,normal_force,velocity"]
+    for k in range(N):
+        force = marker if k == 300 else f'"{_grouped(_values()["normal_force"][k], ",")}"'
+        v = _values()
+        lines.append(f'{v["time"][k]:.2f},1,{v["mu"][k]:.6f},{v["temperature"][k]:.2f},{force},{v["velocity"][k]:.1f}')
+    csv.write_text("\n".join(lines) + "\n")
+    got = _arrays(csv)
+    for name in SIGNALS:
+        np.testing.assert_array_equal(got[name], want[name], err_msg=name)

@@ -17,7 +17,6 @@ Line numbers count from 1 (as an editor shows them). Problems raise
 from __future__ import annotations
 
 import csv
-import functools
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,7 +25,7 @@ import numpy as np
 
 from ..errors import DataFileError
 from .grouping import grouped_value
-from .read import ISO_STAMP, ISO_ZONE
+from .read import ISO_STAMP, ISO_ZONE, missing_markers
 
 _KEY_VALUE = re.compile(r"^\s*([A-Za-z][^:=\\]{0,60}?)\s*(?::(?![\\\d])|=)\s*(.*?)\s*$")
 
@@ -97,16 +96,6 @@ def _separator(lines: list[str], wanted: list[str], given: str | None) -> tuple[
             if all(w in fields for w in wanted):
                 return sep, i
     return "", -1
-
-
-@functools.lru_cache(maxsize=1)
-def missing_markers() -> frozenset:
-    """The texts a plain CSV reads as a missing value (pyarrow's null values: an empty field,
-    ``NA``, ``N/A``, ``#N/A``, ``NULL``, ``null``, ``n/a``, ``NaN``, ...); an export read
-    through a reading profile reads them the same (``NA`` was 'not numeric' there only)."""
-    import pyarrow.csv as pcsv
-
-    return frozenset(pcsv.ConvertOptions().null_values)
 
 
 def _number(text: str, decimal: str) -> float:

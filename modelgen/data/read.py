@@ -19,6 +19,7 @@ Row numbers in messages count data rows from 1 (in a CSV file, row N is line N +
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import os
@@ -1119,9 +1120,21 @@ def _csv_columns(lines: list[str], layout: tuple, mapping: dict[str, str], path:
     return types, readers, stamps
 
 
+@functools.lru_cache(maxsize=1)
+def missing_markers() -> frozenset:
+    """The texts a plain CSV reads as a missing value (pyarrow's null values: an empty field,
+    ``NA``, ``N/A``, ``#N/A``, ``NULL``, ``null``, ``n/a``, ``NaN``, ...); an export read
+    through a reading profile reads them the same (``NA`` was 'not numeric' there only)."""
+    import pyarrow.csv as pcsv
+
+    return frozenset(pcsv.ConvertOptions().null_values)
+
+
 def _grouped_numbers(column, decimal: str, col: str, path: Path, row0: int) -> np.ndarray:
     """A CSV column read as text (float64 (n,)): plain numbers as the float reader reads them,
-    numbers written with a thousands separator (:func:`.grouping.grouped_value`) without it;
+    an empty field and the missing-value markers a plain CSV reads as missing
+    (:func:`missing_markers`: ``NA``, ``n/a``, ``NULL``, ...) as missing, numbers
+    written with a thousands separator (:func:`.grouping.grouped_value`) without it;
     any other text is one line naming the column and the row (:func:`_first_text`, with the
     hint of a grouping that cannot be read)."""
     import pyarrow as pa
@@ -1130,7 +1143,8 @@ def _grouped_numbers(column, decimal: str, col: str, path: Path, row0: int) -> n
     from .grouping import grouped_value
 
     text = pc.utf8_trim_whitespace(column.cast(pa.string()))
-    text = pc.if_else(pc.equal(text, ""), pa.scalar(None, pa.string()), text)
+    missing = pc.or_(pc.equal(text, ""), pc.is_in(text, value_set=pa.array(sorted(missing_markers()))))
+    text = pc.if_else(missing, pa.scalar(None, pa.string()), text)
     plain = pc.match_substring_regex(text, _NUMBER if decimal == "." else _NUMBER_DECIMAL_COMMA).fill_null(True)
     numbers = text if decimal == "." else pc.replace_substring(text, ",", ".")
     out = _numeric(pc.cast(pc.if_else(plain, numbers, pa.scalar(None, pa.string())), pa.float64()))
