@@ -47,9 +47,10 @@ def _export(path, step=0.01, speed=100.0, temperature=100.0):
     return path
 
 
-def _notes(tmp_path, **kw) -> str:
+def _notes(tmp_path, profile_text=PROFILE, **kw) -> str:
+    tmp_path.mkdir(parents=True, exist_ok=True)
     profile = tmp_path / "dyno.toml"
-    profile.write_text(PROFILE)
+    profile.write_text(profile_text)
     folder = tmp_path / "exports"
     folder.mkdir()
     _export(folder / "run1.csv", **kw)
@@ -79,3 +80,23 @@ def test_data_info_with_the_profile_says_it(tmp_path, capsys):
     assert main(["data", "info", str(tmp_path / "run1.csv"), "--profile", str(profile), "--json"]) == 0
     (app,) = json.loads(capsys.readouterr().out)["applications"]
     assert "the velocity column 'Geschw' read in m/s" in app["reader_notes"]
+
+
+def test_a_unit_the_profile_declares_is_named_not_advised_again(tmp_path):
+    """A column the profile already declares in km/h that still reads above 60 m/s (300 km/h
+    written: 83 m/s) was told it is 'read in m/s' and advised the very profile line it has. The
+    note says the unit declared and asks to check it; a declared unit that is the reader's own
+    (m/s) keeps the advice."""
+    declared = PROFILE.replace('velocity = { column = "Geschw" }', 'velocity = { column = "Geschw", unit = "km/h" }')
+    note = _notes(tmp_path / "kmh", declared, speed=300.0)
+    assert note.startswith("sliding speed above 60 m/s"), note
+    assert ("the velocity column 'Geschw' read in 'km/h' as the reading profile declares and converted to m/s: "
+            "check the unit it declares") in note, note
+    assert "read in m/s" not in note and 'unit = "km/h" }' not in note
+    same = PROFILE.replace('velocity = { column = "Geschw" }', 'velocity = { column = "Geschw", unit = "m/s" }')
+    note = _notes(tmp_path / "ms", same)
+    assert "the velocity column 'Geschw' read in m/s" in note and 'unit = "km/h" }' in note, note
+    kelvin = PROFILE.replace('temperature = { column = "Scheibe" }', 'temperature = { column = "Scheibe", unit = "K" }')
+    note = _notes(tmp_path / "k", kelvin, step=10.0, speed=2.0, temperature=700.0)   # 700 K: 427 °C
+    assert "the temperature column 'Scheibe' read in 'K' as the reading profile declares" in note, note
+    assert "the time column 'Zeit' read in seconds: a column in milliseconds" in note, note

@@ -113,8 +113,10 @@ class ProfiledProcedure(Procedure):
         self.file_counts: dict = {}
         self._empty: set = set()
         self.index = []
-        # the unit notes name the export's column the profile maps (a derived speed has none)
+        # the unit notes name the export's column the profile maps (a derived speed has none),
+        # and the unit it declares where that is not the reader's own (validate.read_as)
         names = {n: c.column for n, c in self.profile.columns.items() if n in SIGNALS and c.column}
+        names["units"] = _declared_units(self.profile)
         for app_id, arrays, lines, source, meta, absent in self._pieces(record=True):
             summary = _summarise(app_id, arrays, lines, self.options, absent, names)
             summary.source, summary.metadata = source, meta
@@ -290,6 +292,15 @@ class ProfiledProcedure(Procedure):
                          "metadata": self.file_metadata.get(f.name, {})} for f in self.files]
         out["n_files"] = len(self.files)
         return out
+
+
+def _declared_units(profile) -> dict:
+    """signal -> the unit a profile declares for it where that is not the reader's own
+    (``velocity = { column = "Geschw", unit = "km/h" }``: ``{"velocity": "km/h"}``)."""
+    from . import units
+
+    return {n: c.unit for n, c in profile.columns.items()
+            if n in SIGNALS and c.unit and not units.same_unit(c.unit, units.TARGET_UNITS[n])}
 
 
 def _speed_of_rows(signals: dict, alpha: float) -> np.ndarray:

@@ -585,14 +585,25 @@ def column_text(signal: str, names: dict | None) -> str:
     return f"the {signal} column" if column == signal else f"the {signal} column {column!r}"
 
 
+def read_as(signal: str, unit: str, names: dict | None, advice: str) -> str:
+    """``the velocity column read in m/s: <advice>`` in a unit note; where a reading profile
+    declares the column's unit (``names["units"]``: signal -> a unit other than the reader's),
+    the note says so and asks to check that unit instead of advising the profile line it already
+    has (a column declared in km/h that still reads above 60 m/s was told to declare km/h)."""
+    declared = ((names or {}).get("units") or {}).get(signal)
+    if declared:
+        return (f"{column_text(signal, names)} read in {declared!r} as the reading profile declares and converted "
+                f"to {unit}: check the unit it declares (docs/data.md)")
+    return f"{column_text(signal, names)} read in {unit}: {advice}"
+
+
 def _short_phase_note(names: dict | None = None) -> str:
     """The note on an application whose loaded phase lasts less than :data:`SHORT_PHASE_S`
     (the same text for every one, so that the console counts them on one line; the duration
     and rate are in ``data info``): the time column may be in minutes or hours."""
-    return (f"{SHORT_PHASE_NOTE_START}{SHORT_PHASE_S:g} s, {column_text('time', names)} read in seconds: a column "
-            "in minutes, "
-            "hours or days (a spreadsheet's serial date) is read through a reading profile with the time unit "
-            "\"min\", \"h\" or \"d\" (docs/data.md)")
+    return (f"{SHORT_PHASE_NOTE_START}{SHORT_PHASE_S:g} s, "
+            + read_as("time", "seconds", names, "a column in minutes, hours or days (a spreadsheet's serial date) is "
+                      "read through a reading profile with the time unit \"min\", \"h\" or \"d\" (docs/data.md)"))
 
 
 def _time_base_notes(prep: Preparation, time: np.ndarray, h: float, names: dict | None = None) -> None:
@@ -655,10 +666,9 @@ def _minutes_step_note(h: float, names: dict | None = None) -> str | None:
         step = logger_step(factor * h)
         if step is not None and step <= MINUTES_STEP_MAX_S:
             return (f"{SLOW_STEP_NOTE_START}{step / factor:.4g} s ({factor / step:.4g} Hz), 1/{factor:g} of a "
-                    f"logger's step of {step:g} s ({1.0 / step:.4g} Hz), {column_text('time', names)} read in seconds: "
-                    "a column "
-                    f"in {'minutes' if unit == 'min' else 'hours'} is read through a reading profile with the time "
-                    f"unit \"{unit}\" (docs/data.md)")
+                    f"logger's step of {step:g} s ({1.0 / step:.4g} Hz), "
+                    + read_as("time", "seconds", names, f"a column in {'minutes' if unit == 'min' else 'hours'} is "
+                              f"read through a reading profile with the time unit \"{unit}\" (docs/data.md)"))
     return None
 
 
@@ -667,9 +677,9 @@ def _slow_step_note(h: float, names: dict | None = None) -> str:
     the step a millisecond column read as seconds gives (1 kHz reads as 1 s, 100 Hz as 10 s),
     and nothing else in the file says so: a law with dynamics fitted on it is fitted 1000
     times too slow (a rate-and-state D_c on its upper bound, `ok`)."""
-    return (f"{SLOW_STEP_NOTE_START}{h:.4g} s ({_rate(h):.3g} Hz), {column_text('time', names)} read in seconds: "
-            "a column in "
-            f"milliseconds is read through a reading profile with the time unit \"ms\" (docs/data.md)")
+    return (f"{SLOW_STEP_NOTE_START}{h:.4g} s ({_rate(h):.3g} Hz), "
+            + read_as("time", "seconds", names, "a column in milliseconds is read through a reading profile with the "
+                      "time unit \"ms\" (docs/data.md)"))
 
 
 def _velocity_sign(prep: Preparation, arrays: dict, names: dict | None = None) -> None:
@@ -690,9 +700,9 @@ def _velocity_sign(prep: Preparation, arrays: dict, names: dict | None = None) -
     speed = np.abs(v[np.isfinite(v)])
     if speed.size and float(np.percentile(speed, 95)) > FAST_SPEED_MS:
         prep.notes.append(f"{FAST_SPEED_NOTE_START}{FAST_SPEED_MS:g} m/s (95th percentile of the loaded phase), "
-                          f"beyond any brake or tribometer, {column_text('velocity', names)} read in m/s: a column in "
-                          "mm/s, km/h "
-                          "or rpm is read through a reading profile with its unit (docs/data.md)")
+                          "beyond any brake or tribometer, "
+                          + read_as("velocity", "m/s", names, "a column in mm/s, km/h or rpm is read through a "
+                                    "reading profile with its unit (docs/data.md)"))
     elif speed.size and float(np.percentile(speed, 95)) > KMH_SUSPECT_MS:
         prep.notes.append(kmh_note(names))
 
@@ -703,11 +713,12 @@ def kmh_note(names: dict | None = None) -> str:
     """The note (``names``: signal -> the file's column, which it names where mapped)."""
     column = (names or {}).get("velocity", "velocity")
     return (f"{FAST_SPEED_NOTE_START}{KMH_SUSPECT_MS:g} m/s (95th percentile of the loaded phase), faster than any "
-            f"brake disc slides (a 400 km/h train's: about 60 m/s), {column_text('velocity', names)} read in m/s: a "
-            "column in km/h (a dynamometer's vehicle speed, 40-200 km/h) is read through a reading profile with "
-            f"velocity = {{ column = {_toml_string(column) if column != 'velocity' else '...'}, unit = \"km/h\" }} "
-            "(a units row or a column name saying km/h, --columns velocity=\"v [km/h]\", is refused naming it, "
-            "never read as m/s; docs/data.md)")
+            "brake disc slides (a 400 km/h train's: about 60 m/s), "
+            + read_as("velocity", "m/s", names, "a column in km/h (a dynamometer's vehicle speed, 40-200 km/h) is "
+                      "read through a reading profile with velocity = "
+                      f"{{ column = {_toml_string(column) if column != 'velocity' else '...'}, unit = \"km/h\" }} "
+                      "(a units row or a column name saying km/h, --columns velocity=\"v [km/h]\", is refused "
+                      "naming it, never read as m/s; docs/data.md)"))
 
 
 def _toml_string(text: str) -> str:
@@ -731,8 +742,8 @@ def _kelvin_note(prep: Preparation, arrays: dict, names: dict | None = None) -> 
     temp = temp[np.isfinite(temp)]
     if temp.size and float(np.min(temp)) >= KELVIN_SUSPECT_C:
         prep.notes.append(f"{KELVIN_NOTE_START}{KELVIN_SUSPECT_C:g} °C at every loaded sample, "
-                          f"{column_text('temperature', names)} read in °C: a column in kelvin (293 K is 20 °C) is "
-                          "read through a reading profile with the unit \"K\" (docs/data.md)")
+                          + read_as("temperature", "°C", names, "a column in kelvin (293 K is 20 °C) is read through "
+                                    "a reading profile with the unit \"K\" (docs/data.md)"))
 
 
 #: the reader's note on an application whose temperature column holds no value in its loaded
