@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from .evaluator import Evaluator, law_growth_reason, law_grows, law_signs, sort_descending
-from .lawsim.steady import NOT_A_ROOT, RELAX_STEPS, is_root_batch
+from .lawsim.steady import NOT_A_ROOT, is_root_batch, limited_relaxation
 from .symbolic.numeric import vector_function
 
 NEWTON_MAX_ITERATIONS = 60
@@ -138,7 +138,7 @@ class ReferenceEvaluator(Evaluator):
         """``(X, root)`` of the one set ``Q`` (n_params, 1) where Newton and the continuation do
         not reach a root, as the generated evaluators' ``relaxed``: the law states (the last
         unknowns; their rows are the law's rates) follow the limited relaxation from the guess,
-        ``z += h r / (1 + h |dr_i/dz_i|)`` over :data:`modelgen.lawsim.steady.RELAX_STEPS`, the
+        ``z += h r / (1 + h |dr_i/dz_i|)`` (:func:`modelgen.lawsim.steady.limited_relaxation`), the
         mechanics held at the guess, then Newton on the whole residual; None where Newton does
         not converge from there. Newton runs along a flat tail of the rate (``-a (z + tanh(z)/2
         - z2 v_r)/(1 + (z - z2 v_r)^4)`` from the root at z2 = 5 to z2 = 20: its basin is
@@ -149,13 +149,14 @@ class ReferenceEvaluator(Evaluator):
             return None
         X = self._guess(Q, 1)
         law = slice(k - n_law, k)
-        with np.errstate(all="ignore"):
-            for h in RELAX_STEPS:
-                R = self._residual(np.vstack([Q, X]), 1)[law, 0]
-                J = self._jacobian(np.vstack([Q, X]), 1).reshape(k, k)
-                dz = h * R / (1.0 + h * np.abs(np.diag(J)[law]))
-                if np.all(np.isfinite(dz)) and np.all(np.isfinite(X[law, 0] + dz)):
-                    X[law, 0] += dz
+
+        def at(z):
+            X[law, 0] = z
+            return np.vstack([Q, X])
+
+        z, _ = limited_relaxation(lambda z: self._residual(at(z), 1)[law, 0],
+                                  lambda z: self._jacobian(at(z), 1).reshape(k, k)[law, law], X[law, 0])
+        X[law, 0] = z
         X, ok, root = self._newton(Q, X)
         return (X, bool(root[0])) if ok[0] else None
 

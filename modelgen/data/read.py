@@ -1143,7 +1143,7 @@ def _grouped_numbers(column, decimal: str, col: str, path: Path, row0: int) -> n
     from .grouping import grouped_value
 
     text = pc.utf8_trim_whitespace(column.cast(pa.string()))
-    missing = pc.or_(pc.equal(text, ""), pc.is_in(text, value_set=pa.array(sorted(missing_markers()))))
+    missing = pc.is_in(text, value_set=pa.array(sorted(missing_markers())))     # "" among them
     text = pc.if_else(missing, pa.scalar(None, pa.string()), text)
     plain = pc.match_substring_regex(text, _NUMBER if decimal == "." else _NUMBER_DECIMAL_COMMA).fill_null(True)
     numbers = text if decimal == "." else pc.replace_substring(text, ",", ".")

@@ -36,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["monotone_cubic", "refined_inputs", "residual_changes", "input_shift", "explained_misfit", "shared_shift",
-           "SUBDIVIDE", "INPUT_SHIFT_SE", "RECONSTRUCTIONS"]
+           "largest", "reason", "SUBDIVIDE", "INPUT_SHIFT_SE", "RECONSTRUCTIONS"]
 
 #: sub-intervals per grid interval on which the two reconstructions are compared
 SUBDIVIDE = 4
@@ -260,3 +260,20 @@ def shared_shift(parts: dict, changes: dict, shared_idx: list, se: np.ndarray) -
                 g[name] += Jt.T @ dr
     with np.errstate(divide="ignore", invalid="ignore"):
         return {name: np.abs(np.linalg.lstsq(S, g[name], rcond=None)[0]) / se for name in names}
+
+
+def largest(shifts: dict) -> tuple[str, int, float]:
+    """``(reconstruction, parameter index, shift)`` of the largest shift of :func:`input_shift`
+    or :func:`shared_shift` (a NaN shift, a standard error of 0, counts as the largest)."""
+    kind, shift = max(shifts.items(), key=lambda item: float(np.max(np.nan_to_num(item[1], nan=np.inf))))
+    worst = int(np.argmax(np.nan_to_num(shift, nan=np.inf)))
+    return kind, worst, float(shift[worst])
+
+
+def reason(kind: str, parameter: str, size: float, measured: str, what: str) -> str:
+    """The reason of a fit the check does not let be ``ok``: the reconstruction ``kind`` moves
+    ``parameter`` by ``size`` ``measured`` (the standard errors it is measured in), so ``what``
+    (the values it concerns) not hold."""
+    return (f"inputs not resolved by the sampling: {RECONSTRUCTIONS[kind]} the fitted law moves {parameter} by "
+            f"{size:.3g} {measured}: the law responds within a sampling interval to how the inputs go between the "
+            f"samples, which the samples do not show, so {what} not hold; sample faster")

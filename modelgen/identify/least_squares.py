@@ -892,9 +892,7 @@ class OutputError(_LeastSquares):
         shifts = input_resolution.input_shift(self, se)
         if shifts is None:
             return False
-        kind, shift = max(shifts.items(), key=lambda item: float(np.max(np.nan_to_num(item[1], nan=np.inf))))
-        worst = int(np.argmax(np.nan_to_num(shift, nan=np.inf)))
-        size = float(shift[worst])
+        kind, worst, size = input_resolution.largest(shifts)
         self.diagnostics_["input_shift_se"] = size
         if not size > input_resolution.INPUT_SHIFT_SE:
             return False
@@ -906,11 +904,9 @@ class OutputError(_LeastSquares):
             return True
         self._blank_fitted()
         self.status_ = "non-identifiable"
-        self.reason_ = (f"inputs not resolved by the sampling: {input_resolution.RECONSTRUCTIONS[kind]} the fitted "
-                        f"law moves {self.transform_.names[worst]} by {size:.3g} standard errors "
-                        f"(> {input_resolution.INPUT_SHIFT_SE:g}): the law responds within a sampling interval to how "
-                        "the inputs go between the samples, which the samples do not show, so the values and their "
-                        "standard errors do not hold; sample faster")
+        self.reason_ = input_resolution.reason(kind, self.transform_.names[worst], size,
+                                               f"standard errors (> {input_resolution.INPUT_SHIFT_SE:g})",
+                                               "the values and their standard errors do")
 
     def _rest_inputs(self, signals, evaluate, raw, band, bad, inputs, stride) -> None:
         """The states' inputs at the samples that are undefined only within their noise band

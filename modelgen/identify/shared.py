@@ -58,8 +58,9 @@ def fit_shared(law, ests: list, max_iter: int = 20) -> None:
         thetas[i][shared_idx] = a * shared + b
 
     thetas, parts = _JointProblem(usable, shared_idx, thetas, maps).solve(shared, max_iter)
-    cov_shared = _records(usable, thetas, parts, shared_idx, law, maps)
-    _inputs_not_resolved(usable, in_common(parts, shared_idx, maps), shared_idx, law, cov_shared)
+    common = in_common(parts, shared_idx, maps)
+    cov_shared = _records(usable, thetas, parts, common, shared_idx, law, maps)
+    _inputs_not_resolved(usable, common, shared_idx, law, cov_shared)
 
 
 def _inputs_not_resolved(ests: dict, parts: dict, shared_idx: list, law, cov_shared: np.ndarray) -> None:
@@ -86,19 +87,15 @@ def _inputs_not_resolved(ests: dict, parts: dict, shared_idx: list, law, cov_sha
     shifts = input_resolution.shared_shift({i: parts[i] for i in checked}, changes, shared_idx, se)
     if shifts is None:
         return
-    kind, shift = max(shifts.items(), key=lambda item: float(np.max(np.nan_to_num(item[1], nan=np.inf))))
-    worst = int(np.argmax(np.nan_to_num(shift, nan=np.inf)))
-    size = float(shift[worst])
+    kind, worst, size = input_resolution.largest(shifts)
     for est in ests.values():
         est.diagnostics_["input_shift_se_shared"] = size
     if not size > input_resolution.INPUT_SHIFT_SE:
         return
-    note = (f"joint fit of the shared parameters: inputs not resolved by the sampling: "
-            f"{input_resolution.RECONSTRUCTIONS[kind]} the fitted law moves the shared {law.shared[worst]} by "
-            f"{size:.3g} of its joint standard errors (> {input_resolution.INPUT_SHIFT_SE:g}) over the "
-            f"{len(checked)} applications: the law responds within a sampling interval to how the inputs go "
-            "between the samples, which the samples do not show, so the shared value and its standard error "
-            "do not hold; sample faster")
+    note = ("joint fit of the shared parameters: "
+            + input_resolution.reason(kind, f"the shared {law.shared[worst]}", size,
+                                      f"of its joint standard errors (> {input_resolution.INPUT_SHIFT_SE:g}) over the "
+                                      f"{len(checked)} applications", "the shared value and its standard error do"))
     for est in ests.values():
         if est.status_ != "ok":
             continue
@@ -249,12 +246,12 @@ def shared_covariance(ests: dict, parts: dict, shared_idx: list, rcond: float = 
     return cov
 
 
-def _records(ests, thetas, parts, shared_idx, law, maps) -> np.ndarray:
+def _records(ests, thetas, parts, common, shared_idx, law, maps) -> np.ndarray:
     """The joint solution written into each application's estimator (parameters, bands,
     diagnostics ``shared`` and ``se_shared_<p>``) -> ``cov_shared``, of the joint coordinates
-    (:func:`_common_coordinates`), each application's own ones ``a`` times theirs."""
-    cov_shared = shared_covariance(ests, in_common(parts, shared_idx, maps), shared_idx,
-                                   ests[next(iter(ests))].options.rcond)
+    (:func:`_common_coordinates`), each application's own ones ``a`` times theirs; ``common``:
+    ``parts`` in those coordinates (:func:`in_common`)."""
+    cov_shared = shared_covariance(ests, common, shared_idx, ests[next(iter(ests))].options.rcond)
     first = next(iter(ests))
     index = [law.params.index(p) for p in law.shared]
     # one value for every application: each one's own coordinates can round it differently
